@@ -1,0 +1,127 @@
+"""Diagnostics: what went wrong, where, and the stable code that names it.
+
+A Diagnostic keeps message and span apart; rendering (text, JSON, SARIF,
+GitHub annotations) happens only at the edge, in ``matc.report``.  Every code
+is listed in CODES with its severity and a one-line description; the man page
+``matc-language.7`` documents each, and a test keeps the two in step.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Optional
+
+from .ir import Span
+
+
+class Severity(IntEnum):
+    NOTE = 0
+    WARNING = 1
+    ERROR = 2
+
+    def __str__(self) -> str:
+        return self.name.lower()
+
+
+@dataclass(frozen=True)
+class Code:
+    code: str          # stable id, e.g. "E201"
+    name: str          # stable kebab-case rule name, e.g. "enum-out-of-range"
+    severity: Severity
+    summary: str
+
+
+_E, _W, _N = Severity.ERROR, Severity.WARNING, Severity.NOTE
+
+CODES: dict[str, Code] = {c.code: c for c in (
+    # front end: reading and parsing
+    Code("E100", "syntax-error", _E, "The source does not follow the language grammar."),
+    Code("E101", "bad-character", _E, "A character that cannot start any token."),
+    Code("E102", "bad-literal", _E, "A malformed number, color or string literal."),
+    Code("E103", "import-not-found", _E, "An imported file exists neither beside the importing file nor in the stdlib."),
+    Code("E104", "undefined-name", _E, "A name that no binding, parameter, function or enum value defines."),
+    Code("E105", "duplicate-definition", _E, "A binding, material, function or parameter defined twice."),
+    Code("E106", "unknown-function", _E, "A call to something that is neither a fragment constructor nor a function."),
+    Code("E107", "bad-arguments", _E, "Wrong number, name or kind of arguments in a call."),
+    Code("E108", "recursive-function", _E, "A function that calls itself, directly or indirectly; functions expand inline."),
+    Code("E109", "too-deep", _E, "Expressions nested deeper than matc accepts."),
+    Code("E110", "not-constant", _E, "A value that must be known at compile time (clamp limit, ramp point, volume color) depends on the surface."),
+    Code("E111", "bad-enum", _E, "A word that is not one of the allowed enumeration values."),
+    Code("E112", "read-error", _E, "An input file cannot be read or decoded as text."),
+    # validation of the graph
+    Code("E200", "bad-field", _E, "A fragment field holds a value of the wrong type."),
+    Code("E201", "enum-out-of-range", _E, "An enumeration field holds a value the protocol does not define."),
+    Code("E202", "name-too-long", _E, "A string field longer than 15 bytes; the reference receiver loses sync after it."),
+    Code("E203", "ramp-not-increasing", _E, "Ramp positions must be strictly increasing (the reference sender drops everything after the first that is not)."),
+    Code("E204", "ramp-too-many-points", _E, "A ramp with more than 46 points cannot be sent in one 1500-byte packet."),
+    Code("E205", "ramp-empty", _E, "A ramp without points; the reference sender does not send it at all."),
+    Code("E206", "dangling-reference", _E, "A link to a fragment that does not exist."),
+    Code("E207", "no-output", _E, "A material without an output fragment has no effect."),
+    Code("E208", "value-out-of-range", _E, "A number outside the range the field allows (e.g. normal_falloff outside [0, 1])."),
+    Code("E209", "too-many-fragments", _E, "More fragments than 16-bit fragment ids can number."),
+    Code("E210", "missing-link", _E, "A link that the fragment cannot work without is missing."),
+    # cycles
+    Code("E300", "cycle", _E, "Fragments that depend on themselves; a material must be a directed acyclic graph."),
+    # lint: legal but suspicious
+    Code("W400", "dead-fragment", _W, "A fragment that no output reaches."),
+    Code("W401", "unused-binding", _W, "A binding that nothing uses."),
+    Code("W402", "layer-name-typo", _W, "A layer name that looks like a misspelling of a conventional one."),
+    Code("W403", "unreachable-alternative", _W, "An alternative whose path B can never be chosen."),
+    Code("W404", "division-by-zero", _W, "A division by a constant zero."),
+    Code("W405", "unknown-output-label", _W, "An output label other than color, displacement or audio."),
+    Code("W406", "output-without-sides", _W, "An output with neither front nor back: the material is invisible."),
+    Code("W407", "duplicate-output", _W, "Two outputs with the same label; renderers use only the last."),
+    Code("W408", "unused-import", _W, "An import whose definitions nothing uses."),
+    # reading protocol bytes and JSON
+    Code("E500", "truncated-input", _E, "The byte stream ends inside a command."),
+    Code("E501", "unknown-command", _E, "A command id that is not a material command matc reads."),
+    Code("E502", "bad-encoding", _E, "Bytes that do not decode as the field they should hold."),
+    Code("E503", "bad-json", _E, "JSON that does not follow the matc graph schema."),
+    # the command line
+    Code("E900", "io-error", _E, "An output file cannot be written."),
+    Code("E901", "usage", _E, "The command line asks for something matc cannot do."),
+)}
+
+
+@dataclass(frozen=True)
+class Note:
+    message: str
+    span: Optional[Span] = None
+
+
+@dataclass(frozen=True)
+class Diagnostic:
+    code: str
+    message: str
+    span: Optional[Span] = None
+    notes: tuple[Note, ...] = ()
+    severity: Optional[Severity] = None   # None: the code's default
+
+    @property
+    def level(self) -> Severity:
+        return self.severity if self.severity is not None else CODES[self.code].severity
+
+    @property
+    def rule(self) -> Code:
+        return CODES[self.code]
+
+    def sort_key(self):
+        s = self.span
+        return (s.file, s.line, s.col, self.code, self.message) if s else ("", 0, 0, self.code, self.message)
+
+
+def diag(code: str, message: str, span: Optional[Span] = None, notes=()) -> Diagnostic:
+    assert code in CODES, code
+    return Diagnostic(code, message, span, tuple(notes))
+
+
+class MatcError(Exception):
+    """Raised when work cannot go on; carries the diagnostics that say why."""
+
+    def __init__(self, diagnostics):
+        self.diagnostics = tuple(diagnostics)
+        super().__init__("; ".join(d.message for d in self.diagnostics))
+
+
+def has_errors(diags) -> bool:
+    return any(d.level >= Severity.ERROR for d in diags)

@@ -1,0 +1,416 @@
+"""The fragment-graph IR: one frozen dataclass per Verse fragment type.
+
+Field order in every class is the wire order of protocol release 6
+(shared/spec/wire-format.md), and each field's ``kind`` metadata names its wire
+encoding, so encoders, decoders, the JSON back-end and the validator are all
+driven by the classes themselves instead of keeping their own field lists.
+
+A fragment refers to another by a graph-local integer id (``Ref``); ``None`` is
+"no link".  Ids are not wire ids: back-ends renumber.  Because references are
+ids, a graph can hold a cycle or a dangling reference, and the passes can
+report them instead of the data structure forbidding them.
+
+``span`` and ``name`` (the binding that produced a fragment) are excluded from
+equality: two fragments are "the same" when they compute the same thing.
+Note that float fields compare with ``==``, so use :func:`fragment_key` (bit
+patterns) when -0.0/NaN must be told apart.
+"""
+from __future__ import annotations
+
+import dataclasses
+import struct
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Iterator, Mapping, Optional
+
+# --------------------------------------------------------------------------- enums
+
+
+class FragmentType(IntEnum):
+    COLOR = 0
+    LIGHT = 1
+    REFLECTION = 2
+    TRANSPARENCY = 3
+    VOLUME = 4
+    VIEW = 5
+    GEOMETRY = 6
+    TEXTURE = 7
+    NOISE = 8
+    BLENDER = 9
+    CLAMP = 10
+    MATRIX = 11
+    RAMP = 12
+    ANIMATION = 13
+    ALTERNATIVE = 14
+    OUTPUT = 15
+
+
+class LightType(IntEnum):
+    """The reference implementation's six light types (the published text has four)."""
+    DIRECT = 0
+    AMBIENT = 1
+    DIRECT_AND_AMBIENT = 2
+    BACK_DIRECT = 3
+    BACK_AMBIENT = 4
+    BACK_DIRECT_AND_AMBIENT = 5
+
+
+class NoiseType(IntEnum):
+    """The published text numbers POINT_MINUS_ONE_TO_ONE 2 (a typo); the reference uses 3."""
+    PERLIN_ZERO_TO_ONE = 0
+    PERLIN_MINUS_ONE_TO_ONE = 1
+    POINT_ZERO_TO_ONE = 2
+    POINT_MINUS_ONE_TO_ONE = 3
+
+
+class BlendType(IntEnum):
+    FADE = 0
+    ADD = 1
+    SUBTRACT = 2
+    MULTIPLY = 3
+    DIVIDE = 4
+
+
+class RampType(IntEnum):
+    SQUARE = 0
+    LINEAR = 1
+    SMOOTH = 2
+
+
+class RampChannel(IntEnum):
+    RED = 0
+    GREEN = 1
+    BLUE = 2
+
+
+ENUMS: dict[str, type[IntEnum]] = {
+    "light": LightType, "noise": NoiseType, "blend": BlendType,
+    "ramp_type": RampType, "ramp_channel": RampChannel,
+}
+
+#: Well-known output labels (the spec's three, plus "particles", which the
+#: original renderers recognised).
+OUTPUT_LABELS = ("color", "displacement", "audio")
+
+NO_NODE = 0xFFFFFFFF      # "no node" in a u32 node-id field (light.brdf)
+NAME_MAX_BYTES = 15       # longest string16 that survives the reference receiver
+RAMP_MAX_POINTS = 46      # 13 + 32*n bytes must fit a 1496-byte command
+RAMP_PROTOCOL_MAX = 48    # what the reference receiver will read at most
+MAX_FRAGMENTS = 0xFFFE    # wire ids 1..0xFFFE; 0xFFFF is "none"
+
+# --------------------------------------------------------------------------- spans
+
+
+@dataclass(frozen=True, order=True)
+class Span:
+    """A source range. Lines and columns are 1-based; ``end_col`` is exclusive."""
+    file: str
+    line: int
+    col: int
+    end_line: int
+    end_col: int
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}:{self.col}"
+
+
+# --------------------------------------------------------------------------- field kinds
+
+# Wire kinds of fields: the encoders switch on these.
+REAL = "real64"
+ENUM = "enum8"        # u8 holding one of the enums above (metadata "enum" names which)
+BOOL = "bool8"
+NODE = "node32"       # u32 node id
+NAME = "string16"
+REF = "ref16"         # u16 fragment id; None = no link
+MATRIX16 = "real64x16"
+RAMP_POINTS = "ramp"  # u8 count then count x (pos, r, g, b) real64
+
+Ref = Optional[int]
+
+
+def _f(kind: str, enum: str | None = None, **kw):
+    md = {"kind": kind}
+    if enum:
+        md["enum"] = enum
+    return field(metadata=md, **kw)
+
+
+def _meta():
+    return dict(default=None, compare=False, kw_only=True)
+
+
+@dataclass(frozen=True)
+class Fragment:
+    """Base of all fragments. Subclasses set ``TYPE``."""
+    TYPE = None  # type: FragmentType
+    span: Optional[Span] = field(**_meta())
+    name: Optional[str] = field(**_meta())
+
+
+@dataclass(frozen=True)
+class Color(Fragment):
+    TYPE = FragmentType.COLOR
+    red: float = _f(REAL)
+    green: float = _f(REAL)
+    blue: float = _f(REAL)
+
+    @property
+    def rgb(self) -> tuple[float, float, float]:
+        return (self.red, self.green, self.blue)
+
+
+@dataclass(frozen=True)
+class Light(Fragment):
+    TYPE = FragmentType.LIGHT
+    type: LightType = _f(ENUM, "light")
+    normal_falloff: float = _f(REAL, default=0.0)
+    brdf: int = _f(NODE, default=NO_NODE)
+    brdf_r: str = _f(NAME, default="")
+    brdf_g: str = _f(NAME, default="")
+    brdf_b: str = _f(NAME, default="")
+
+
+@dataclass(frozen=True)
+class Reflection(Fragment):
+    TYPE = FragmentType.REFLECTION
+    normal_falloff: float = _f(REAL, default=0.0)
+
+
+@dataclass(frozen=True)
+class Transparency(Fragment):
+    TYPE = FragmentType.TRANSPARENCY
+    normal_falloff: float = _f(REAL, default=0.0)
+    refraction_index: float = _f(REAL, default=1.0)
+
+
+@dataclass(frozen=True)
+class Volume(Fragment):
+    TYPE = FragmentType.VOLUME
+    diffusion: float = _f(REAL, default=0.0)
+    col_r: float = _f(REAL, default=0.0)
+    col_g: float = _f(REAL, default=0.0)
+    col_b: float = _f(REAL, default=0.0)
+
+
+@dataclass(frozen=True)
+class View(Fragment):
+    TYPE = FragmentType.VIEW
+
+
+@dataclass(frozen=True)
+class Geometry(Fragment):
+    TYPE = FragmentType.GEOMETRY
+    layer_r: str = _f(NAME, default="")
+    layer_g: str = _f(NAME, default="")
+    layer_b: str = _f(NAME, default="")
+
+
+@dataclass(frozen=True)
+class Texture(Fragment):
+    TYPE = FragmentType.TEXTURE
+    bitmap: int = _f(NODE, default=NO_NODE)
+    layer_r: str = _f(NAME, default="")
+    layer_g: str = _f(NAME, default="")
+    layer_b: str = _f(NAME, default="")
+    filtered: bool = _f(BOOL, default=True)
+    mapping: Ref = _f(REF, default=None)
+
+
+@dataclass(frozen=True)
+class Noise(Fragment):
+    TYPE = FragmentType.NOISE
+    type: NoiseType = _f(ENUM, "noise", default=NoiseType.PERLIN_ZERO_TO_ONE)
+    mapping: Ref = _f(REF, default=None)
+
+
+@dataclass(frozen=True)
+class Blender(Fragment):
+    TYPE = FragmentType.BLENDER
+    type: BlendType = _f(ENUM, "blend", default=BlendType.FADE)
+    data_a: Ref = _f(REF, default=None)
+    data_b: Ref = _f(REF, default=None)
+    control: Ref = _f(REF, default=None)
+
+
+@dataclass(frozen=True)
+class Clamp(Fragment):
+    TYPE = FragmentType.CLAMP
+    min: bool = _f(BOOL, default=True)
+    red: float = _f(REAL, default=0.0)
+    green: float = _f(REAL, default=0.0)
+    blue: float = _f(REAL, default=0.0)
+    data: Ref = _f(REF, default=None)
+
+    @property
+    def limit(self) -> tuple[float, float, float]:
+        return (self.red, self.green, self.blue)
+
+
+IDENTITY16 = (1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class Matrix(Fragment):
+    TYPE = FragmentType.MATRIX
+    matrix: tuple = _f(MATRIX16, default=IDENTITY16)  # 16 floats, row-major
+    data: Ref = _f(REF, default=None)
+
+
+@dataclass(frozen=True)
+class RampPoint:
+    pos: float
+    red: float
+    green: float
+    blue: float
+
+    @property
+    def rgb(self) -> tuple[float, float, float]:
+        return (self.red, self.green, self.blue)
+
+
+@dataclass(frozen=True)
+class Ramp(Fragment):
+    TYPE = FragmentType.RAMP
+    type: RampType = _f(ENUM, "ramp_type", default=RampType.LINEAR)
+    channel: RampChannel = _f(ENUM, "ramp_channel", default=RampChannel.RED)
+    mapping: Ref = _f(REF, default=None)
+    points: tuple = _f(RAMP_POINTS, default=())  # tuple[RampPoint, ...]
+
+
+@dataclass(frozen=True)
+class Animation(Fragment):
+    TYPE = FragmentType.ANIMATION
+    label: str = _f(NAME, default="")
+
+
+@dataclass(frozen=True)
+class Alternative(Fragment):
+    TYPE = FragmentType.ALTERNATIVE
+    alt_a: Ref = _f(REF, default=None)
+    alt_b: Ref = _f(REF, default=None)
+
+
+@dataclass(frozen=True)
+class Output(Fragment):
+    TYPE = FragmentType.OUTPUT
+    label: str = _f(NAME, default="color")
+    front: Ref = _f(REF, default=None)
+    back: Ref = _f(REF, default=None)
+
+
+FRAGMENT_CLASSES: dict[FragmentType, type[Fragment]] = {
+    cls.TYPE: cls for cls in (Color, Light, Reflection, Transparency, Volume, View, Geometry,
+                              Texture, Noise, Blender, Clamp, Matrix, Ramp, Animation,
+                              Alternative, Output)
+}
+
+# --------------------------------------------------------------------------- field access
+
+
+@dataclass(frozen=True)
+class WireField:
+    name: str
+    kind: str
+    enum: Optional[type[IntEnum]]
+
+
+_WIRE_FIELDS: dict[type, tuple[WireField, ...]] = {}
+
+
+def wire_fields(cls_or_frag) -> tuple[WireField, ...]:
+    """The fragment's fields in wire order, with their wire kinds."""
+    cls = cls_or_frag if isinstance(cls_or_frag, type) else type(cls_or_frag)
+    got = _WIRE_FIELDS.get(cls)
+    if got is None:
+        got = tuple(WireField(f.name, f.metadata["kind"], ENUMS.get(f.metadata.get("enum")))
+                    for f in dataclasses.fields(cls) if "kind" in f.metadata)
+        _WIRE_FIELDS[cls] = got
+    return got
+
+
+def ref_fields(frag: Fragment) -> tuple[str, ...]:
+    return tuple(f.name for f in wire_fields(frag) if f.kind == REF)
+
+
+def refs(frag: Fragment) -> Iterator[int]:
+    """The fragment ids this fragment links to (not None), in field order."""
+    for name in ref_fields(frag):
+        r = getattr(frag, name)
+        if r is not None:
+            yield r
+
+
+def remap_refs(frag: Fragment, mapping: Mapping[int, Ref]) -> Fragment:
+    """A copy of ``frag`` with each link ``r`` replaced by ``mapping.get(r, r)``."""
+    changes = {}
+    for name in ref_fields(frag):
+        r = getattr(frag, name)
+        if r is not None and r in mapping:
+            changes[name] = mapping[r]
+    return dataclasses.replace(frag, **changes) if changes else frag
+
+
+def _bits(x: float) -> int:
+    # Every NaN is one value: NaN payloads carry no meaning in materials.
+    if x != x:
+        return -1
+    return struct.unpack("<q", struct.pack("<d", x))[0]
+
+
+def fragment_key(frag: Fragment) -> tuple:
+    """A hashable identity of what ``frag`` computes: floats by bit pattern, so that
+    -0.0 and 0.0 stay apart and NaN equals NaN."""
+    out: list = [frag.TYPE]
+    for wf in wire_fields(frag):
+        v = getattr(frag, wf.name)
+        if wf.kind == REAL:
+            out.append(_bits(v))
+        elif wf.kind == MATRIX16:
+            out.append(tuple(_bits(x) for x in v))
+        elif wf.kind == RAMP_POINTS:
+            out.append(tuple((_bits(p.pos), _bits(p.red), _bits(p.green), _bits(p.blue)) for p in v))
+        else:
+            out.append(v)
+    return tuple(out)
+
+
+# --------------------------------------------------------------------------- graphs
+
+
+@dataclass(frozen=True)
+class Binding:
+    """A name bound in a material's source, kept for diagnostics (unused bindings)."""
+    name: str
+    fragment: int
+    span: Optional[Span] = None
+
+
+@dataclass(frozen=True)
+class Material:
+    """One material node's fragment graph.
+
+    ``fragments`` maps graph-local ids to fragments in a deterministic order (the
+    order the front end created them); passes return new Materials and never
+    mutate this mapping.
+    """
+    name: str
+    fragments: Mapping[int, Fragment]
+    span: Optional[Span] = None
+    bindings: tuple[Binding, ...] = ()
+
+    def outputs(self) -> list[tuple[int, Output]]:
+        return [(i, f) for i, f in self.fragments.items() if isinstance(f, Output)]
+
+    def with_fragments(self, fragments: Mapping[int, Fragment]) -> "Material":
+        return dataclasses.replace(self, fragments=dict(fragments))
+
+
+@dataclass(frozen=True)
+class Program:
+    """Everything compiled from one input: its materials, in source order."""
+    materials: tuple[Material, ...]
+    source: Optional[str] = None  # the input's path, for messages
+
+    def with_materials(self, materials) -> "Program":
+        return dataclasses.replace(self, materials=tuple(materials))
