@@ -384,6 +384,7 @@ class Binding:
     name: str
     fragment: int
     span: Optional[Span] = None
+    uses: int = 0          # how many times the source refers to the name
 
 
 @dataclass(frozen=True)
