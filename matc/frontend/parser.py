@@ -1,0 +1,307 @@
+"""Source text -> syntax tree, with Lark's LALR parser.
+
+The tree is built by an inline transformer during parsing (``transformer=`` in
+LALR mode), so no recursive walk ever runs over Lark's tree: 10,000 nested
+parentheses parse without touching Python's recursion limit.
+
+Syntax errors are recovered from, so that ``matc lint`` can report all of them:
+at an unexpected token, the parser first tries inserting one closing token
+that would let it go on (a forgotten ``)``), and otherwise drops the token.
+An error within a few tokens of the previous one is taken for a consequence of
+it and not reported.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Optional
+
+from lark import Lark, Token, Transformer, v_args
+from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
+
+from ..diagnostics import Diagnostic, diag
+from ..ir import Span
+from . import ast as A
+
+GRAMMAR_NAME = "matc.lark"
+
+
+def grammar_path() -> Path:
+    """The grammar ships in the repository's grammar/ folder; an installed copy
+    lives in matc/data/."""
+    here = Path(__file__).resolve().parent.parent
+    for p in (here.parent / "grammar" / GRAMMAR_NAME, here / "data" / GRAMMAR_NAME):
+        if p.exists():
+            return p
+    raise FileNotFoundError(GRAMMAR_NAME)
+
+
+# Human names for terminals in "expected ..." messages.
+TOKEN_NAMES = {
+    "NAME": "a name", "NUMBER": "a number", "STRING": "a string", "HEXCOLOR": "a #rrggbb colour",
+    "PLUS": "'+'", "MINUS": "'-'", "STAR": "'*'", "SLASH": "'/'", "LPAR": "'('", "RPAR": "')'",
+    "LSQB": "'['", "RSQB": "']'", "RBRACE": "'}'", "LBRACE": "'{'", "COMMA": "','",
+    "COLON": "':'", "EQUAL": "'='", "$END": "end of file", "IMPORT": "'import'", "FN": "'fn'",
+    "MATERIAL": "'material'", "OUTPUT": "'output'",
+}
+# Tokens worth inserting to recover, most likely first.
+# A NUMBER stands in for a missing operand, as in "(1 + )".
+_INSERTABLE = ("RPAR", "RSQB", "RBRACE", "COMMA", "NUMBER", "STRING")
+_FILLER = {"NUMBER": "0", "STRING": '""'}
+
+
+class _Build(Transformer):
+    """Builds matc.frontend.ast nodes; ``file`` is set before each parse."""
+
+    file = "<input>"
+
+    def _sp(self, tok) -> Span:
+        return Span(self.file, tok.line, tok.column, tok.end_line, tok.end_column)
+
+    def span_of(self, x) -> Span:
+        return x.span if hasattr(x, "span") else self._sp(x)
+
+    def _join(self, first, last) -> Span:
+        return A.join(self.span_of(first), self.span_of(last))
+
+    # -- declarations
+    def start(self, items):
+        return list(items)
+
+    def import_decl(self, c):
+        s = c[0]
+        return A.ImportDecl(_unquote(s), self._sp(s))
+
+    def fn_decl(self, c):
+        name, *rest = c
+        body = rest[-1]
+        params = [(str(p), self._sp(p)) for p in rest[:-1] if p is not None]
+        return A.FnDecl(str(name), self._sp(name), params, body, self._join(name, body))
+
+    def material_decl(self, c):
+        name, *members, rbrace = c
+        return A.MaterialDecl(str(name), self._sp(name), members, self._join(name, rbrace))
+
+    def binding(self, c):
+        name, expr = c
+        return A.Binding(str(name), self._sp(name), expr, self._join(name, expr))
+
+    def output_decl(self, c):
+        label, *args, rpar = c
+        return A.OutputDecl(str(label), self._sp(label), [a for a in args if a is not None],
+                            self._join(label, rpar))
+
+    # -- expressions
+    def binop(self, c):
+        left, op, right = c
+        return A.BinOp(str(op), left, right, self._join(left, right), self._sp(op))
+
+    def neg(self, c):
+        op, operand = c
+        return A.Neg(operand, self._join(op, operand))
+
+    def number(self, c):
+        t = c[0]
+        return A.Number(float(t), str(t), self._sp(t))
+
+    def hexcolor(self, c):
+        t = c[0]
+        h = str(t)[1:]
+        rgb = tuple(int(h[i:i + 2], 16) / 255.0 for i in (0, 2, 4))
+        return A.HexColor(rgb, str(t), self._sp(t))
+
+    def string(self, c):
+        return A.String(_unquote(c[0]), self._sp(c[0]))
+
+    def name(self, c):
+        return A.Name(str(c[0]), self._sp(c[0]))
+
+    def paren(self, c):
+        lpar, inner, rpar = c
+        return A.Paren(inner, self._join(lpar, rpar))
+
+    def list(self, c):
+        lsqb, *items, rsqb = c
+        return A.ListExpr([i for i in items if i is not None], self._join(lsqb, rsqb))
+
+    def call(self, c):
+        name, lpar, *rest = c
+        block = rest.pop() if rest and (rest[-1] is None or isinstance(rest[-1], tuple)) else None
+        rpar = rest.pop()
+        args = [a for a in rest if a is not None]
+        end = block[1] if block else rpar
+        return A.Call(str(name), self._sp(name), args, block[0] if block else None, self._join(name, end))
+
+    def arg(self, c):
+        return A.Arg(None, c[0], self.span_of(c[0]))
+
+    def kwarg(self, c):
+        kw, value = c
+        return A.Arg(str(kw), value, self._join(kw, value), self._sp(kw))
+
+    def ramp_block(self, c):
+        *points, rbrace = c
+        return (points, rbrace)
+
+    def ramp_point(self, c):
+        pos, color = c
+        return A.RampPointExpr(pos, color, self._join(pos, color))
+
+
+def _unquote(tok) -> str:
+    s = str(tok)[1:-1]
+    return s.replace('\\"', '"').replace("\\\\", "\\")
+
+
+_BUILDER = _Build()
+_PARSER: Optional[Lark] = None
+
+
+def _parser() -> Lark:
+    global _PARSER
+    if _PARSER is None:
+        # Lark's grammar analysis is cached on disk: it halves the start-up of lint.
+        cache_dir = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "matc"
+        try:
+            cache_dir.mkdir(parents=True, exist_ok=True)
+            cache = str(cache_dir / "grammar.lark-cache")
+        except OSError:
+            cache = os.path.join(tempfile.gettempdir(), "matc-grammar.lark-cache")
+        kw = dict(parser="lalr", lexer="contextual", maybe_placeholders=True,
+                  transformer=_BUILDER, propagate_positions=False)
+        path = grammar_path()
+        text = path.read_text(encoding="utf-8")
+        try:
+            _PARSER = Lark(text, cache=cache, **kw)
+        except OSError:  # unwritable cache: parse without it
+            _PARSER = Lark(text, **kw)
+    return _PARSER
+
+
+def _expected(names) -> str:
+    names = set(names)
+    if {"NAME", "NUMBER", "LPAR"} <= names:   # everything that starts an expression
+        names -= {"NAME", "NUMBER", "LPAR", "MINUS", "HEXCOLOR", "STRING", "LSQB"}
+        names.add("an expression")
+    names = sorted({TOKEN_NAMES.get(n, n if n == "an expression" else n.lower())
+                    for n in names if not n.startswith("__")})
+    if not names:
+        return ""
+    if len(names) > 6:
+        return ""
+    return "; expected " + (names[0] if len(names) == 1 else ", ".join(names[:-1]) + " or " + names[-1])
+
+
+def _close_all(ip, at: Span) -> bool:
+    """At end of file, insert closing tokens until the parse can finish."""
+    for _ in range(10000):
+        acc = ip.accepts()
+        if "$END" in acc:
+            return True
+        for ins in _INSERTABLE:
+            if ins in acc and ins != "COMMA":
+                ip.feed_token(Token(ins, _FILLER.get(ins, ""), 0, at.line, at.col, at.line, at.col))
+                break
+        else:
+            return False
+    return False
+
+
+def _describe(tok: Token) -> str:
+    if tok.type == "$END":
+        return "end of file"
+    return f"'{tok}'"
+
+
+def _tok_span(file: str, tok: Token, text: str) -> Span:
+    if tok.type == "$END" or tok.line is None:
+        lines = text.split("\n")
+        return Span(file, len(lines), len(lines[-1]) + 1, len(lines), len(lines[-1]) + 2)
+    return Span(file, tok.line, tok.column, tok.end_line, tok.end_column)
+
+
+def parse(text: str, file: str = "<input>") -> tuple[Optional[A.Module], list[Diagnostic]]:
+    """Parse ``text``; returns the module (None if nothing could be recovered)
+    and the syntax diagnostics, in source order."""
+    diags: list[Diagnostic] = []
+    comments: list[A.Comment] = []
+    state = {"last_err_pos": -10, "tokens_seen": 0}
+    _BUILDER.file = file
+
+    def on_error(e: UnexpectedInput) -> bool:
+        if isinstance(e, UnexpectedCharacters):
+            ch = text[e.pos_in_stream] if e.pos_in_stream < len(text) else ""
+            sp = Span(file, e.line, e.column, e.line, e.column + 1)
+            if ch == '"':
+                diags.append(diag("E102", "unterminated string", sp))
+                # Skip to the end of the line: the rest of it is inside the string.
+                eol = text.find("\n", e.pos_in_stream)
+                eol = len(text) if eol < 0 else eol
+                e.interactive_parser.lexer_thread.state.line_ctr.feed(text[e.pos_in_stream:eol])
+                ip = e.interactive_parser
+                if "STRING" in ip.accepts():
+                    ip.feed_token(Token("STRING", '""', e.pos_in_stream, e.line, e.column, e.line, e.column + 1))
+                return True
+            diags.append(diag("E101", f"unexpected character {ch!r}", sp))
+            return True
+        if not isinstance(e, UnexpectedToken):
+            return False
+        tok = e.token
+        pos = tok.start_pos if tok.start_pos is not None else len(text)
+        ip = e.interactive_parser
+        accepts = ip.accepts()
+        close = pos - state["last_err_pos"] < 3 and tok.type != "$END"
+        if not close or not diags:
+            diags.append(diag("E100", f"unexpected {_describe(tok)}{_expected(accepts)}",
+                              _tok_span(file, tok, text)))
+        state["last_err_pos"] = pos + len(str(tok)) if tok.type != "$END" else pos
+        if tok.type == "$END":
+            return _close_all(ip, _tok_span(file, tok, text))
+        # Recovery 1: insert the one closing token that makes the parse go on.
+        for ins in _INSERTABLE:
+            if ins in accepts:
+                trial = ip.copy()
+                filler = Token.new_borrow_pos(ins, _FILLER.get(ins, ""), tok)
+                try:
+                    trial.feed_token(filler)
+                    if tok.type in trial.accepts():
+                        ip.feed_token(filler)
+                        if tok.type == "$END":
+                            return True
+                        ip.feed_token(tok)
+                        return True
+                except UnexpectedInput:
+                    continue
+        if tok.type == "$END":
+            return False
+        return True  # Recovery 2: drop the token.
+
+    parser = _parser()
+    try:
+        items = parser.parse(text, on_error=on_error)
+    except UnexpectedInput as e:
+        if not diags:
+            tok = getattr(e, "token", None)
+            sp = _tok_span(file, tok, text) if tok is not None else Span(file, e.line, e.column, e.line, e.column + 1)
+            diags.append(diag("E100", "unexpected end of file" if isinstance(e, UnexpectedEOF) or (tok is not None and tok.type == "$END") else "syntax error", sp))
+        return None, diags
+    except RecursionError:  # pragma: no cover - the inline transformer does not recurse
+        diags.append(diag("E109", "input nested too deeply to parse", Span(file, 1, 1, 1, 2)))
+        return None, diags
+    for tok in _comments(text):
+        comments.append(A.Comment(tok[2], Span(file, tok[0], tok[1], tok[0], tok[1] + len(tok[2]))))
+    return A.Module(file, items or [], comments), sorted(diags, key=lambda d: (d.span.line, d.span.col))
+
+
+def _comments(text: str):
+    """(line, col, text) of every comment, found with the grammar's own lexer
+    so that '#' inside strings and '#rrggbb' colours are not taken for comments."""
+    out = []
+    try:
+        for tok in _parser().lex(text, dont_ignore=True):
+            if tok.type == "COMMENT":
+                out.append((tok.line, tok.column, str(tok)))
+    except UnexpectedInput:
+        pass
+    return out
