@@ -60,6 +60,7 @@ CODES: dict[str, Code] = {c.code: c for c in (
     Code("E208", "value-out-of-range", _E, "A number outside the range the field allows (e.g. normal_falloff outside [0, 1])."),
     Code("E209", "too-many-fragments", _E, "More fragments than 16-bit fragment ids can number."),
     Code("E210", "missing-link", _E, "A link that the fragment cannot work without is missing."),
+    Code("E211", "link-to-output", _E, "A link to an output fragment; outputs are roots and feed nothing."),
     # cycles
     Code("E300", "cycle", _E, "Fragments that depend on themselves; a material must be a directed acyclic graph."),
     # lint: legal but suspicious
