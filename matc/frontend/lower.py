@@ -1,0 +1,537 @@
+"""Syntax tree -> fragment graph.
+
+Bindings are declarations: a reference to a binding becomes a placeholder id
+that is resolved once every binding is lowered, so bindings can come in any
+order and can even form cycles (which the cycle pass then reports).  Bindings
+are lowered on demand, starting from the outputs, so that a binding used only
+where a constant is wanted (a clamp limit) does not also become a dead
+fragment; bindings nothing uses are lowered last, so that their errors are
+still reported and lint can flag them.
+
+Functions expand inline.  An argument is lowered at most once per call, the
+first time the body uses it, so ``fn sq(x) = x * x`` makes one fragment for x.
+
+Where a constant is required (clamp limits, ramp points, matrix entries, light
+falloff, ...), the expression is lowered into a scratch graph and evaluated
+with the shared fragment semantics (matc.semantics), so constants mean exactly
+what the same expression would compute at run time.
+"""
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass, field
+from typing import Optional
+
+from .. import ir
+from ..diagnostics import Diagnostic, Note, diag
+from ..ir import Span
+from ..semantics import constant_value
+from . import ast as A
+from .builtins import (BLEND_SYMBOLS, BUILTINS, CONSTANT_NAMES, ENUM_WORDS, OUTPUT_PARAMS,
+                       REQUIRED, Param)
+
+MAX_DEPTH = 100_000   # expression nesting accepted; deeper is refused with E109
+
+
+class _Fail(Exception):
+    """An error already reported; unwinds to the enclosing binding or output."""
+
+
+@dataclass
+class Thunk:
+    """A function argument: lowered on first use, in the caller's environment."""
+    expr: A.Expr
+    env: "Env"
+    ids: dict = field(default_factory=dict)   # builder id -> lowered fragment id
+
+
+@dataclass
+class Env:
+    params: Optional[dict]          # None at material level; name -> Thunk inside a function
+    calls: tuple = ()               # function names being expanded (recursion check)
+
+
+class Builder:
+    """Fragments under construction.  Placeholder ids (negative) stand for bindings."""
+
+    _serial = 0
+
+    def __init__(self, scratch: bool = False):
+        Builder._serial += 1
+        self.serial = Builder._serial     # thunk caches are keyed by this, never by id()
+        self.fragments: dict[int, ir.Fragment] = {}
+        self.next_id = 1
+        self.scratch = scratch
+        self.scratch_bindings: dict[str, int] = {}
+        self.scratch_active: set = set()
+
+    def add(self, frag: ir.Fragment) -> int:
+        i = self.next_id
+        self.next_id += 1
+        self.fragments[i] = frag
+        return i
+
+
+class ModuleScope:
+    """What a module can call: its own functions and those of what it imports."""
+
+    def __init__(self):
+        self.fns: dict[str, A.FnDecl] = {}
+        self.fn_origin: dict[str, str] = {}       # fn name -> import path it came from ('' = local)
+        self.used_imports: set = set()
+
+
+class MaterialLowering:
+    def __init__(self, decl: A.MaterialDecl, scope: ModuleScope, diags: list):
+        self.decl = decl
+        self.scope = scope
+        self.diags = diags
+        self.main = Builder()
+        self.bindings: dict[str, A.Binding] = {}
+        self.placeholder: dict[str, int] = {}
+        self.resolved: dict[int, Optional[int]] = {}   # placeholder -> root id
+        self.state: dict[str, str] = {}                # binding -> "active" | "done"
+        self.uses: dict[str, int] = {}
+        self.depth = 0
+
+    # ------------------------------------------------------------------ driver
+    def run(self) -> Optional[ir.Material]:
+        outputs = []
+        for m in self.decl.members:
+            if isinstance(m, A.Binding):
+                if m.name in self.bindings:
+                    first = self.bindings[m.name]
+                    self.error("E105", f"'{m.name}' is bound twice in material '{self.decl.name}'",
+                               m.name_span, [Note("first bound here", first.name_span)])
+                    continue
+                self.bindings[m.name] = m
+                self.placeholder[m.name] = -(len(self.placeholder) + 1)
+                self.uses[m.name] = 0
+            else:
+                outputs.append(m)
+        for out in outputs:
+            try:
+                self.lower_output(out)
+            except _Fail:
+                pass
+        # Bindings nothing refers to, so that their errors are reported and lint can
+        # flag them.  (A binding used only as a constant was evaluated in place.)
+        for name in self.bindings:
+            if name not in self.state and self.uses[name] == 0:
+                try:
+                    self.lower_binding(name)
+                except _Fail:
+                    pass
+        frags = self.resolve()
+        bindings = tuple(ir.Binding(n, self.root_of(n), b.name_span, self.uses[n])
+                         for n, b in self.bindings.items() if self.root_of(n) is not None)
+        return ir.Material(self.decl.name, frags, self.decl.span, bindings)
+
+    def root_of(self, name: str) -> Optional[int]:
+        r = self._follow(self.placeholder[name])
+        return None if r is _LOOP else r
+
+    def _follow(self, pid: Optional[int]):
+        seen = set()
+        while pid is not None and pid < 0:
+            if pid in seen:
+                return _LOOP
+            seen.add(pid)
+            pid = self.resolved.get(pid)
+        return pid
+
+    def resolve(self) -> dict[int, ir.Fragment]:
+        """Replace placeholder links by the fragments the bindings resolved to."""
+        # A cycle made only of aliases (a = b; b = a) has no fragment for the
+        # cycle pass to report on, so it is reported here.
+        by_pid = {p: n for n, p in self.placeholder.items()}
+        reported = set()
+        for name, pid in self.placeholder.items():
+            if self._follow(pid) is not _LOOP:
+                continue
+            path, p = [], pid
+            while p not in path:
+                path.append(p)
+                p = self.resolved[p]
+            cycle = path[path.index(p):]
+            if reported & set(cycle):
+                continue
+            reported |= set(cycle)
+            names = [by_pid[c] for c in cycle]
+            self.error("E300", f"cycle: {' -> '.join(names + [names[0]])} (bindings that only name each other)",
+                       self.bindings[names[0]].name_span,
+                       [Note(f"'{n}' is bound here", self.bindings[n].name_span) for n in names])
+        mapping = {pid: self.root_of(n) for n, pid in self.placeholder.items()}
+        out = {}
+        for i, f in self.main.fragments.items():
+            out[i] = ir.remap_refs(f, mapping) if any(r < 0 for r in ir.refs(f)) else f
+        return out
+
+    # ------------------------------------------------------------------ errors
+    def error(self, code, message, span, notes=()):
+        self.diags.append(diag(code, message, span, notes))
+
+    def fail(self, code, message, span, notes=()):
+        self.error(code, message, span, notes)
+        raise _Fail()
+
+    # ------------------------------------------------------------------ members
+    def lower_output(self, out: A.OutputDecl):
+        env = Env(None)
+        args = self.bind_args(f"output {out.label}", OUTPUT_PARAMS, out.args, out.span)
+        links = {}
+        for p in OUTPUT_PARAMS:
+            e = args.get(p.name)
+            links[p.name] = None if e is None else self.lower(e, env, self.main)
+        self.main.add(ir.Output(out.label, links["front"], links["back"], span=out.span))
+
+    def lower_binding(self, name: str):
+        b = self.bindings[name]
+        self.state[name] = "active"
+        pid = self.placeholder[name]
+        try:
+            root = self.lower(b.expr, Env(None), self.main)
+        except _Fail:
+            self.resolved[pid] = None
+            self.state[name] = "done"
+            raise
+        self.resolved[pid] = root
+        self.state[name] = "done"
+        if root is not None and root > 0:
+            f = self.main.fragments[root]
+            if f.name is None:
+                self.main.fragments[root] = _renamed(f, name)
+
+    # ------------------------------------------------------------------ expressions
+    def lower(self, e: A.Expr, env: Env, bld: Builder) -> int:
+        self.depth += 1
+        try:
+            if self.depth > MAX_DEPTH:
+                self.fail("E109", f"expression nested more than {MAX_DEPTH} levels deep", e.span)
+            return self._lower(e, env, bld)
+        finally:
+            self.depth -= 1
+
+    def _lower(self, e, env, bld) -> int:
+        if isinstance(e, A.Paren):
+            return self.lower(e.inner, env, bld)
+        if isinstance(e, A.Number):
+            v = self.number(e)
+            return bld.add(ir.Color(v, v, v, span=e.span))
+        if isinstance(e, A.HexColor):
+            return bld.add(ir.Color(*e.rgb, span=e.span))
+        if isinstance(e, A.Neg):
+            inner = e.operand
+            while isinstance(inner, A.Paren):
+                inner = inner.inner
+            if isinstance(inner, A.Number):     # a literal: -0.0 must stay -0.0
+                v = -self.number(inner)
+                return bld.add(ir.Color(v, v, v, span=e.span))
+            x = self.lower(e.operand, env, bld)
+            m1 = bld.add(ir.Color(-1.0, -1.0, -1.0, span=e.span))
+            return bld.add(ir.Blender(ir.BlendType.MULTIPLY, x, m1, None, span=e.span))
+        if isinstance(e, A.BinOp):
+            a = self.lower(e.left, env, bld)
+            b = self.lower(e.right, env, bld)
+            return bld.add(ir.Blender(ir.BlendType[BLEND_SYMBOLS[e.op]], a, b, None, span=e.span))
+        if isinstance(e, A.Name):
+            return self.lower_name(e, env, bld)
+        if isinstance(e, A.Call):
+            return self.lower_call(e, env, bld)
+        if isinstance(e, A.String):
+            self.fail("E107", "a string is not a colour; strings name layers and labels", e.span)
+        if isinstance(e, A.ListExpr):
+            self.fail("E107", "a list is not a colour; lists give matrix entries", e.span)
+        raise AssertionError(type(e))
+
+    def number(self, e: A.Number) -> float:
+        v = e.value
+        if math.isinf(v):
+            self.fail("E102", f"number {e.text} is too large for a double (write inf if you mean it)", e.span)
+        if v == 0.0 and any(c in "123456789" for c in e.text.lower().split("e")[0]):
+            self.fail("E102", f"number {e.text} is too small for a double and would read as 0", e.span)
+        return v
+
+    def lower_name(self, e: A.Name, env: Env, bld: Builder) -> int:
+        if env.params is not None:
+            th = env.params.get(e.id)
+            if th is not None:
+                key = bld.serial
+                if key not in th.ids:
+                    th.ids[key] = self.lower(th.expr, th.env, bld)
+                return th.ids[key]
+        elif e.id in self.bindings:
+            return self.ref_binding(e, bld)
+        if e.id in CONSTANT_NAMES:
+            v = CONSTANT_NAMES[e.id]
+            return bld.add(ir.Color(v, v, v, span=e.span))
+        self.undefined(e, env)
+
+    def ref_binding(self, e: A.Name, bld: Builder) -> int:
+        name = e.id
+        if not bld.scratch:
+            self.uses[name] += 1
+            if name not in self.state:
+                try:
+                    self.lower_binding(name)
+                except _Fail:
+                    pass
+            if self.resolved.get(self.placeholder[name], 0) is None:
+                raise _Fail()         # the binding's own error was reported
+            return self.placeholder[name]
+        # In a scratch graph (constant evaluation) bindings are copied in.
+        if name in bld.scratch_bindings:
+            return bld.scratch_bindings[name]
+        if name in bld.scratch_active:
+            self.fail("E110", f"'{name}' must be constant here but depends on itself", e.span)
+        self.uses[name] += 1
+        bld.scratch_active.add(name)
+        try:
+            i = self.lower(self.bindings[name].expr, Env(None), bld)
+        finally:
+            bld.scratch_active.discard(name)
+        bld.scratch_bindings[name] = i
+        return i
+
+    def undefined(self, e: A.Name, env: Env):
+        known = list(env.params or {}) if env.params is not None else list(self.bindings)
+        known += list(CONSTANT_NAMES)
+        hint = _did_you_mean(e.id, known)
+        where = "in this function" if env.params is not None else f"in material '{self.decl.name}'"
+        words = [w for k, ws in ENUM_WORDS.items() for w in ws]
+        extra = " (enumeration words such as this are only allowed as arguments)" if e.id in words else ""
+        self.fail("E104", f"'{e.id}' is not defined {where}{extra}{hint}", e.span)
+
+    # ------------------------------------------------------------------ calls
+    def lower_call(self, e: A.Call, env: Env, bld: Builder) -> int:
+        fn = self.scope.fns.get(e.func)
+        if fn is not None:
+            return self.expand(fn, e, env, bld)
+        b = BUILTINS.get(e.func)
+        if b is None:
+            hint = _did_you_mean(e.func, list(BUILTINS) + list(self.scope.fns))
+            self.fail("E106", f"'{e.func}' is neither a fragment nor a function{hint}", e.func_span)
+        if e.block is not None and not b.block:
+            self.fail("E107", f"{e.func}() takes no {{ ... }} block", e.span)
+        args = self.bind_args(e.func + "()", b.params, e.args, e.span)
+        v = {p.name: self.arg_value(p, args.get(p.name), env, bld, e) for p in b.params}
+        sp = e.span
+        BT = ir.BlendType
+        if e.func == "rgb":
+            return bld.add(ir.Color(v["red"], v["green"], v["blue"], span=sp))
+        if e.func == "light":
+            return bld.add(ir.Light(ir.LightType(v["type"]), v["normal_falloff"],
+                                    ir.NO_NODE if v["brdf"] is None else v["brdf"],
+                                    v["brdf_r"], v["brdf_g"], v["brdf_b"], span=sp))
+        if e.func == "reflection":
+            return bld.add(ir.Reflection(v["normal_falloff"], span=sp))
+        if e.func == "transparency":
+            return bld.add(ir.Transparency(v["normal_falloff"], v["refraction_index"], span=sp))
+        if e.func == "volume":
+            return bld.add(ir.Volume(v["diffusion"], *v["color"], span=sp))
+        if e.func == "view":
+            return bld.add(ir.View(span=sp))
+        if e.func == "geometry":
+            return bld.add(ir.Geometry(v["layer_r"], v["layer_g"], v["layer_b"], span=sp))
+        if e.func == "texture":
+            return bld.add(ir.Texture(ir.NO_NODE if v["bitmap"] is None else v["bitmap"], v["layer_r"],
+                                      v["layer_g"], v["layer_b"], v["filtered"], v["mapping"], span=sp))
+        if e.func == "noise":
+            return bld.add(ir.Noise(ir.NoiseType(v["type"]), v["mapping"], span=sp))
+        if e.func == "mix":
+            return bld.add(ir.Blender(BT.FADE, v["b"], v["a"], v["t"], span=sp))
+        if e.func == "fade":
+            return bld.add(ir.Blender(BT.FADE, v["data_a"], v["data_b"], v["control"], span=sp))
+        if e.func in ("min", "max"):
+            return bld.add(ir.Clamp(e.func == "min", *v["limit"], v["data"], span=sp))
+        if e.func == "clamp":
+            lo = bld.add(ir.Clamp(True, *v["high"], v["data"], span=sp))
+            return bld.add(ir.Clamp(False, *v["low"], lo, span=sp))
+        if e.func == "matrix":
+            return bld.add(ir.Matrix(v["matrix"], v["data"], span=sp))
+        if e.func == "ramp":
+            return bld.add(ir.Ramp(ir.RampType(v["type"]), ir.RampChannel(v["channel"]), v["mapping"],
+                                   self.ramp_points(e, env, bld), span=sp))
+        if e.func == "animation":
+            return bld.add(ir.Animation(v["label"], span=sp))
+        if e.func == "alternative":
+            return bld.add(ir.Alternative(v["a"], v["b"], span=sp))
+        raise AssertionError(e.func)
+
+    def ramp_points(self, e: A.Call, env, bld) -> tuple:
+        if e.block is None:
+            self.fail("E107", "ramp() needs its points: ramp(x) { 0.0: rgb(0, 0, 0)  1.0: #ffffff }", e.span)
+        pts = []
+        for p in e.block:
+            pos = self.const_number(p.pos, env, "a ramp position")
+            col = self.constant(p.color, env, "a ramp colour")
+            pts.append(ir.RampPoint(pos, *col))
+        return tuple(pts)
+
+    def expand(self, fn: A.FnDecl, e: A.Call, env: Env, bld: Builder) -> int:
+        if fn.name in env.calls:
+            chain = " -> ".join(env.calls[env.calls.index(fn.name):] + (fn.name,))
+            self.fail("E108", f"function '{fn.name}' calls itself ({chain}); functions expand inline",
+                      e.func_span, [Note(f"'{fn.name}' is defined here", fn.name_span)])
+        if e.block is not None:
+            self.fail("E107", f"function '{fn.name}' takes no {{ ... }} block", e.span)
+        origin = self.scope.fn_origin.get(fn.name)
+        if origin:
+            self.scope.used_imports.add(origin)
+        params = tuple(Param(n, "frag") for n, _ in fn.params)
+        args = self.bind_args(f"function '{fn.name}'", params, e.args, e.span)
+        thunks = {n: Thunk(args[n], env) for n, _ in fn.params}
+        return self.lower(fn.body, Env(thunks, env.calls + (fn.name,)), bld)
+
+    def bind_args(self, what: str, params: tuple, args: list, span: Span) -> dict:
+        """Match positional and keyword arguments to parameters: name -> expression."""
+        by_name = {}
+        for p in params:
+            by_name[p.name] = p
+            for a in p.aliases:
+                by_name[a] = p
+        out: dict = {}
+        positional = True
+        for i, a in enumerate(args):
+            if a.keyword is None:
+                if not positional:
+                    self.fail("E107", f"positional argument after a keyword argument in {what}", a.span)
+                if i >= len(params):
+                    self.fail("E107", f"{what} takes at most {len(params)} argument"
+                              f"{'s' if len(params) != 1 else ''}, got {len(args)}", a.span)
+                p = params[i]
+            else:
+                positional = False
+                p = by_name.get(a.keyword)
+                if p is None:
+                    hint = _did_you_mean(a.keyword, list(by_name))
+                    self.fail("E107", f"{what} has no parameter '{a.keyword}'{hint}", a.keyword_span or a.span)
+            if p.name in out:
+                self.fail("E107", f"{what} got '{p.name}' twice", a.span)
+            out[p.name] = a.value
+        for p in params:
+            if p.name not in out:
+                if p.default is REQUIRED:
+                    self.fail("E107", f"{what} needs '{p.name}'", span)
+                out[p.name] = _DEFAULT if p.kind != "frag" or p.default is not None else None
+        return out
+
+    def arg_value(self, p: Param, e, env: Env, bld: Builder, call: A.Call):
+        if e is _DEFAULT:
+            return p.default
+        if e is None:
+            return None
+        k = p.kind
+        what = f"'{p.name}' of {call.func}()"
+        if k == "frag":
+            return self.lower(e, env, bld)
+        if k == "const":
+            return self.constant(e, env, what)
+        if k == "num":
+            return self.const_number(e, env, what)
+        if k == "str":
+            e = _unparen(e)
+            if not isinstance(e, A.String):
+                self.fail("E107", f"{what} must be a string such as \"map_u\"", e.span)
+            return e.value
+        if k == "bool":
+            w = _word(e)
+            if w not in ("true", "false"):
+                self.fail("E107", f"{what} must be true or false", e.span)
+            return w == "true"
+        if k == "node":
+            e = _unparen(e)
+            if _word(e) == "none":
+                return None
+            if isinstance(e, A.Number) and e.value == int(e.value) and 0 <= e.value < ir.NO_NODE \
+                    and "." not in e.text and "e" not in e.text.lower():
+                return int(e.value)
+            self.fail("E107", f"{what} must be a node id (an integer from 0 to {ir.NO_NODE - 1}) or none", e.span)
+        if k.startswith("enum:"):
+            words = ENUM_WORDS[k[5:]]
+            w = _word(e)
+            if w not in words:
+                hint = _did_you_mean(w or "", list(words))
+                self.fail("E111", f"{what} must be one of {', '.join(words)}{hint}", e.span)
+            return words[w]
+        if k == "list16":
+            e = _unparen(e)
+            if not isinstance(e, A.ListExpr) or len(e.items) != 16:
+                n = len(e.items) if isinstance(e, A.ListExpr) else None
+                self.fail("E107", f"{what} must be a list of 16 numbers (row-major 4x4)"
+                          + (f", got {n}" if n is not None else ""), e.span)
+            return tuple(self.const_number(x, env, "a matrix entry") for x in e.items)
+        raise AssertionError(k)
+
+    # ------------------------------------------------------------------ constants
+    def constant(self, e: A.Expr, env: Env, what: str) -> tuple:
+        """Evaluate ``e`` at compile time, with the run-time semantics."""
+        e0 = _unparen(e)
+        if isinstance(e0, A.Number):
+            v = self.number(e0)
+            return (v, v, v)
+        if isinstance(e0, A.HexColor):
+            return e0.rgb
+        scratch = Builder(scratch=True)
+        root = self.lower(e, env, scratch)
+        values: dict[int, tuple] = {}
+        order = _topo(scratch.fragments, root)
+        for i in order:
+            f = scratch.fragments[i]
+            val = constant_value(f, values)
+            if val is None:
+                kind = f.TYPE.name.lower()
+                self.fail("E110", f"{what} must be constant, but it depends on a {kind} fragment, "
+                          "which varies over the surface", e.span,
+                          [Note(f"the {kind} is here", f.span)] if f.span else [])
+            values[i] = val
+        return values[root]
+
+    def const_number(self, e: A.Expr, env: Env, what: str) -> float:
+        r, g, b = self.constant(e, env, what)
+        if ir.fragment_key(ir.Color(r, r, r)) != ir.fragment_key(ir.Color(r, g, b)):
+            self.fail("E107", f"{what} must be a single number, not a colour", e.span)
+        return r
+
+
+_DEFAULT = object()
+_LOOP = object()
+
+
+def _renamed(f: ir.Fragment, name: str) -> ir.Fragment:
+    import dataclasses
+    return dataclasses.replace(f, name=name)
+
+
+def _unparen(e):
+    while isinstance(e, A.Paren):
+        e = e.inner
+    return e
+
+
+def _word(e) -> Optional[str]:
+    e = _unparen(e)
+    return e.id if isinstance(e, A.Name) else None
+
+
+def _did_you_mean(word: str, candidates) -> str:
+    close = difflib.get_close_matches(word, sorted(set(candidates)), n=1, cutoff=0.7)
+    return f"; did you mean '{close[0]}'?" if close else ""
+
+
+def _topo(frags: dict, root: int) -> list:
+    """Dependencies first, iteratively (scratch graphs can be deep)."""
+    order, seen, stack = [], set(), [(root, False)]
+    while stack:
+        i, done = stack.pop()
+        if done:
+            order.append(i)
+            continue
+        if i in seen or i not in frags:
+            continue
+        seen.add(i)
+        stack.append((i, True))
+        for r in ir.refs(frags[i]):
+            stack.append((r, False))
+    return order
