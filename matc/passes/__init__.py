@@ -1,0 +1,79 @@
+"""The passes over a material's fragment graph, and the one order they run in.
+
+Checks come first and all of them run, so one compile reports dangling links and
+cycles together; transforms assume a graph the checks passed (acyclic, every
+link landing), and the pipeline stops before them on any error.
+
+Why this order:
+
+* prune before fold: folding dead code is wasted work.
+* fold before merge: folding turns different-looking constant subgraphs into
+  equal colors and bypasses identities, which exposes duplicates; merging first
+  would find fewer.  Merging never creates anything to fold (fold decisions
+  depend on values and fragment types, which merging keeps).
+* prune between fold and merge: fold leaves the fragments it bypassed and the
+  inputs of what it folded unlinked; without this prune, merge could keep such
+  an orphan as a group's first member.  Merge itself orphans nothing (a
+  dropped duplicate's inputs are the kept copy's inputs), so no prune is needed
+  after it, and the whole pipeline is idempotent.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Literal, Optional
+
+from ..diagnostics import Diagnostic, has_errors
+from ..ir import Material
+from .cycles import detect_cycles
+from .fold import fold_constants
+from .merge import merge_identical
+from .prune import prune_dead
+from .validate import validate
+
+
+@dataclass(frozen=True)
+class Pass:
+    name: str
+    run: Callable
+    kind: Literal["check", "transform"]
+    optimisation: bool      # skipped at -O0
+
+
+PIPELINE: tuple[Pass, ...] = (
+    Pass("validate", validate, "check", False),
+    Pass("detect-cycles", detect_cycles, "check", False),
+    Pass("prune", prune_dead, "transform", True),
+    Pass("fold", fold_constants, "transform", True),
+    Pass("prune", prune_dead, "transform", True),
+    Pass("merge", merge_identical, "transform", True),
+)
+
+
+def run_pipeline(material: Material, *, optimise: bool = True,
+                 on_pass: Optional[Callable[[str, Material], None]] = None
+                 ) -> tuple[Material, list[Diagnostic]]:
+    """Run PIPELINE over ``material``: every check, then (if no check reported an
+    error, and ``optimise``) every transform.  ``on_pass(name, material)`` is
+    called after each pass that ran, with the material as that pass left it
+    (checks leave it unchanged).  Returns the final material and the checks'
+    diagnostics; on errors, the material is the one passed in."""
+    diagnostics: list[Diagnostic] = []
+    for p in PIPELINE:
+        if p.kind != "check":
+            continue
+        diagnostics.extend(p.run(material))
+        if on_pass is not None:
+            on_pass(p.name, material)
+    if has_errors(diagnostics):
+        return material, diagnostics
+    for p in PIPELINE:
+        if p.kind != "transform" or (p.optimisation and not optimise):
+            continue
+        material = p.run(material)
+        if on_pass is not None:
+            on_pass(p.name, material)
+    return material, diagnostics
+
+
+__all__ = ["PIPELINE", "Pass", "run_pipeline", "validate", "detect_cycles", "prune_dead",
+           "fold_constants", "merge_identical"]

@@ -1,0 +1,1 @@
+"""One module per ``matc`` subcommand; each defines a click ``command``."""

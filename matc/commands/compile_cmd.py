@@ -1,0 +1,65 @@
+"""matc compile: materials -> Verse protocol bytes or JSON."""
+from __future__ import annotations
+
+import click
+
+from ..compiler import compile_paths, emit
+from ..diagnostics import Severity
+from .common import INPUT_KINDS, color_option, input_kind, show, write_output
+
+TARGETS = ["bytes", "json"]
+
+
+def _targets():
+    # The GLSL back-end registers itself when it is there.
+    import importlib.util
+    return TARGETS + (["glsl"] if importlib.util.find_spec("matc.backends.glsl") else [])
+
+
+@click.command("compile")
+@click.argument("files", nargs=-1, required=True, type=click.Path(allow_dash=True))
+@click.option("-t", "--target", type=click.Choice(_targets()), default="bytes", show_default=True,
+              help="Back-end to emit.")
+@click.option("-o", "--output", "out", type=click.Path(dir_okay=False, allow_dash=True),
+              help="Write here (atomically) instead of standard output.")
+@click.option("-O", "--opt-level", "opt", type=click.IntRange(0, 1), default=1, show_default=True,
+              help="0: only check the graph; 1: also prune, fold constants and merge (-O0 / -O1).")
+@click.option("--emit", "emit_what", type=click.Choice(["target", "ir"]), default="target",
+              show_default=True, help="ir: print the graph after each pass instead of the target.")
+@click.option("--node-id", type=click.IntRange(0, 0xFFFFFFFF), default=0, show_default=True,
+              help="Node id of the (first) material node in the byte stream; 4294967295 asks the server.")
+@click.option("--create-node/--no-create-node", default=False, show_default=True,
+              help="Start each material with a node_create command.")
+@click.option("--real64-order", type=click.Choice(["reference", "big-endian"]), default="reference",
+              show_default=True,
+              help="reference: as the Verse reference code on x86 (low word first); "
+                   "big-endian: the published reading.")
+@click.option("-m", "--material", "materials", multiple=True, help="Compile only this material (repeatable).")
+@click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True,
+              help="How to read the inputs; auto goes by file extension and content.")
+@color_option
+def command(files, target, out, opt, emit_what, node_id, create_node, real64_order, materials,
+            input_format, color):
+    """Compile material FILEs ("-" reads standard input).
+
+    Diagnostics go to standard error.  Exit status: 0 compiled, 1 the input has
+    errors (nothing is written), 2 usage or I/O trouble.
+    """
+    res = compile_paths(files, optimise=opt > 0, emit_ir=emit_what == "ir",
+                        kind=input_kind(input_format), materials=materials)
+    show(res.diagnostics, color)
+    if emit_what == "ir":
+        text = "".join(f";; {m} after {p}\n{t}\n" for m, p, t in res.ir_dumps)
+        write_output(out, text.encode("utf-8"))
+        raise SystemExit(1 if res.program is None else 0)
+    if res.program is None:
+        n = sum(1 for d in res.diagnostics if d.level >= Severity.ERROR)
+        click.echo(f"matc: {n} error{'s' if n != 1 else ''}; nothing written", err=True)
+        raise SystemExit(1)
+    if target == "glsl":
+        from ..backends.glsl import emit_glsl_cli
+        data = emit_glsl_cli(res.program)
+    else:
+        data = emit(res.program, target, node_id=node_id, create_node=create_node,
+                    real64_order=real64_order)
+    write_output(out, data, binary=(target == "bytes"))

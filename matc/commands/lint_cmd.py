@@ -1,0 +1,45 @@
+"""matc lint: every diagnostic, in a format for people or for CI."""
+from __future__ import annotations
+
+import sys
+
+import click
+
+from ..compiler import lint_paths
+from ..diagnostics import Severity
+from ..report import FORMATS
+from .common import INPUT_KINDS, color_option, input_kind, use_color, write_output
+
+FAIL_ON = {"error": Severity.ERROR, "warning": Severity.WARNING, "note": Severity.NOTE, "never": None}
+
+
+@click.command("lint")
+@click.argument("files", nargs=-1, required=True, type=click.Path(allow_dash=True))
+@click.option("-f", "--format", "fmt", type=click.Choice(list(FORMATS)), default="text", show_default=True,
+              help="text: gcc style with carets; json; sarif (2.1.0); github (workflow annotations).")
+@click.option("--fail-on", type=click.Choice(list(FAIL_ON)), default="error", show_default=True,
+              help="Exit 1 when a finding at or above this severity is reported.")
+@click.option("-o", "--output", "out", type=click.Path(dir_okay=False, allow_dash=True),
+              help="Write the report here (atomically) instead of standard output.")
+@click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True,
+              help="How to read the inputs; auto goes by file extension and content.")
+@color_option
+def command(files, fmt, fail_on, out, input_format, color):
+    """Check material FILEs and report every finding, not just the first.
+
+    Exit status: 0 clean, 1 findings at or above --fail-on, 2 usage or I/O
+    trouble.
+    """
+    diags = lint_paths(files, kind=input_kind(input_format))
+    if fmt == "text":
+        text = FORMATS["text"](diags, color=use_color(color, sys.stdout) if out in (None, "-") else False)
+        counts = {s: sum(1 for d in diags if d.level == s) for s in Severity}
+        summary = ", ".join(f"{n} {s}{'s' if n != 1 else ''}" for s, n in
+                            sorted(counts.items(), reverse=True) if n)
+        click.echo(f"matc lint: {summary or 'no findings'} in {len(files)} file{'s' if len(files) != 1 else ''}",
+                   err=True)
+    else:
+        text = FORMATS[fmt](diags)
+    write_output(out, text.encode("utf-8"))
+    limit = FAIL_ON[fail_on]
+    raise SystemExit(1 if limit is not None and any(d.level >= limit for d in diags) else 0)

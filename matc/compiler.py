@@ -1,0 +1,113 @@
+"""The library behind the command line: inputs -> checked, optimised graphs
+-> back-end output.  The CLI is a thin layer over these functions."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Optional, Sequence
+
+from .deep import run_deep
+from .diagnostics import Diagnostic, Severity, diag, has_errors
+from .inputs import Input, read_input
+from .ir import Material, Program
+
+TARGETS = ("bytes", "json")
+
+
+@dataclass
+class CompileResult:
+    program: Optional[Program]          # None when there were errors
+    diagnostics: list = field(default_factory=list)
+    ir_dumps: list = field(default_factory=list)   # (material, pass, text) for --emit ir
+
+
+def _sorted(diags):
+    return sorted(diags, key=Diagnostic.sort_key)
+
+
+def _select(materials, names: Optional[Sequence[str]], where: str, diags: list):
+    if not names:
+        return materials
+    have = {m.name: m for m in materials}
+    out = []
+    for n in names:
+        if n in have:
+            out.append(have[n])
+        else:
+            diags.append(diag("E901", f"{where} has no material '{n}' (it has: "
+                                      f"{', '.join(have) or 'none'})"))
+    return out
+
+
+def _compile(paths, optimise, emit_ir, kind, materials_wanted) -> CompileResult:
+    from .passes import run_pipeline
+    from .irprint import format_material
+
+    diags: list[Diagnostic] = []
+    dumps: list = []
+    out: list[Material] = []
+    for p in paths:
+        inp = read_input(p, kind)
+        diags += inp.diagnostics
+        for m in _select(inp.materials, materials_wanted, inp.path, diags):
+            if emit_ir:
+                dumps.append((m.name, "input", format_material(m)))
+
+            def on_pass(name, mat, _m=m):
+                if emit_ir:
+                    dumps.append((_m.name, name, format_material(mat)))
+
+            m2, pd = run_pipeline(m, optimise=optimise, on_pass=on_pass)
+            diags += pd
+            out.append(m2)
+    ok = not has_errors(diags)
+    return CompileResult(Program(tuple(out), paths[0] if paths else None) if ok else None,
+                         _sorted(diags), dumps)
+
+
+def compile_paths(paths: Sequence[str], *, optimise: bool = True, emit_ir: bool = False,
+                  kind: Optional[str] = None, materials: Optional[Sequence[str]] = None) -> CompileResult:
+    """Read, check and optimise every material of ``paths`` ("-" is stdin)."""
+    return run_deep(_compile, list(paths), optimise, emit_ir, kind, materials)
+
+
+def _lint(paths, kind) -> list[Diagnostic]:
+    from .passes import run_pipeline
+    from .lint_rules import lint_material
+
+    diags: list[Diagnostic] = []
+    for p in paths:
+        inp = read_input(p, kind)
+        diags += inp.diagnostics
+        for m in inp.materials:
+            _, pd = run_pipeline(m, optimise=False)
+            diags += pd
+            if not has_errors(pd):
+                diags += lint_material(m)
+    return _sorted(_dedupe(diags))
+
+
+def _dedupe(diags):
+    seen, out = set(), []
+    for d in diags:
+        k = (d.code, d.message, d.span)
+        if k not in seen:
+            seen.add(k)
+            out.append(d)
+    return out
+
+
+def lint_paths(paths: Sequence[str], *, kind: Optional[str] = None) -> list[Diagnostic]:
+    """Every diagnostic for ``paths``: errors, then what is legal but suspicious."""
+    return run_deep(_lint, list(paths), kind)
+
+
+def emit(program: Program, target: str, *, node_id: int = 0, create_node: bool = False,
+         real64_order: str = "reference") -> bytes:
+    """The program in a back-end's format."""
+    if target == "bytes":
+        from .backends.wire import encode_program
+        return encode_program(program, node_id, create_node=create_node, real64_order=real64_order)
+    if target == "json":
+        from .backends.json_graph import to_json
+        return to_json(program).encode("utf-8")
+    raise ValueError(target)

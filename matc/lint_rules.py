@@ -1,0 +1,223 @@
+"""Lint: legal graphs that are probably not what their author meant (W400-W407).
+
+Runs on the unoptimised graph, so that what it points at is what the author
+wrote.  Tolerates graphs the validator rejects (dangling links, cycles): it
+never raises, it just has less to say about them.
+"""
+from __future__ import annotations
+
+from .diagnostics import Diagnostic, Note, diag
+from .ir import (OUTPUT_LABELS, Alternative, Blender, BlendType, Color, Geometry, Material, Output,
+                 Texture)
+from .irprint import describe
+from .passes.cycles import links, successors, topological_order
+from .passes.merge import equivalence_classes
+from .passes.prune import live, reachable
+
+#: Layer names Verse data uses by convention (reference-renderer-notes.md): geometry
+#: layers, and the layers of a bitmap node that a texture reads.
+GEOMETRY_LAYERS = ("vertex", "map_u", "map_v", "color_r", "color_g", "color_b", "normal")
+BITMAP_LAYERS = ("color_r", "color_g", "color_b")
+
+_CHANNELS = ("red", "green", "blue")
+
+
+# --------------------------------------------------------------------------- names
+
+def edit_distance(a: str, b: str) -> int:
+    """Optimal-string-alignment distance: insertions, deletions, substitutions and
+    swaps of neighbours each cost 1."""
+    prev2: list[int] = []
+    prev = list(range(len(b) + 1))
+    for i in range(1, len(a) + 1):
+        cur = [i] + [0] * len(b)
+        for j in range(1, len(b) + 1):
+            cost = 0 if a[i - 1] == b[j - 1] else 1
+            cur[j] = min(prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + cost)
+            if i > 1 and j > 1 and a[i - 1] == b[j - 2] and a[i - 2] == b[j - 1]:
+                cur[j] = min(cur[j], prev2[j - 2] + 1)
+        prev2, prev = prev, cur
+    return prev[len(b)]
+
+
+def _normalise(name: str) -> str:
+    n = name.lower().replace("colour", "color")
+    for sep in "- .":
+        n = n.replace(sep, "_")
+    return n
+
+
+def closest_name(name: str, known, max_distance: int = 1):
+    """The one known name that ``name`` most likely misspells, or None.
+
+    A match is a name equal after folding case, separators and the British
+    "colour", or within ``max_distance`` edits of it; if two known names are
+    equally close, none is suggested (``map_w`` may well be a real layer)."""
+    if not name or name in known:
+        return None
+    n = _normalise(name)
+    scored = sorted((edit_distance(n, k), k) for k in known)
+    best_d, best = scored[0]
+    if best_d > max_distance or (len(scored) > 1 and scored[1][0] == best_d):
+        return None
+    return best
+
+
+# --------------------------------------------------------------------------- rules
+
+def _dead(material: Material, alive: set[int]) -> list[Diagnostic]:
+    """W400 for fragments no output reaches, except what an unused binding
+    accounts for (W401 says that).  One warning per dead root, counting what
+    only it keeps alive, rather than one per fragment of a dead subtree."""
+    frags = material.fragments
+    dead = [fid for fid in frags if fid not in alive]
+    if not dead:
+        return []
+    dead_set = set(dead)
+    unused_roots = [b.fragment for b in material.bindings if b.uses == 0 and b.fragment in dead_set]
+    covered = reachable(material, unused_roots)
+    remaining = [fid for fid in dead if fid not in covered]
+    remaining_set = set(remaining)
+    used_by_dead = {r for fid in dead for r in links(frags[fid])}
+    out = []
+    seen: set[int] = set()
+
+    def mark(root):
+        # iterative: how many not-yet-reported dead fragments hang off this root
+        count, stack = 0, [root]
+        while stack:
+            fid = stack.pop()
+            if fid in seen or fid not in remaining_set:
+                continue
+            seen.add(fid)
+            count += 1
+            stack.extend(links(frags[fid]))
+        return count - 1
+
+    roots = [fid for fid in remaining if fid not in used_by_dead]
+    # Fragments on dead cycles have no root; they are reported one by one.
+    for fid in roots + [f for f in remaining if f not in used_by_dead or True]:
+        if fid in seen:
+            continue
+        n = mark(fid)
+        tail = f", nor are the {n} fragment{'s' if n != 1 else ''} that only it uses" if n else ""
+        out.append(diag("W400", f"{describe(fid, frags[fid])} is not used by any output{tail}; "
+                                f"remove it, or link it to an output", frags[fid].span))
+    return out
+
+
+def _unused_bindings(material: Material) -> list[Diagnostic]:
+    out = []
+    for b in material.bindings:
+        if b.uses == 0:
+            span = b.span if b.span is not None else getattr(material.fragments.get(b.fragment), "span", None)
+            out.append(diag("W401", f"binding '{b.name}' is never used; remove it, or use it in an output",
+                            span))
+    return out
+
+
+def _layer_typos(fid, frag) -> list[Diagnostic]:
+    known = GEOMETRY_LAYERS if isinstance(frag, Geometry) else BITMAP_LAYERS
+    out = []
+    for field in ("layer_r", "layer_g", "layer_b"):
+        name = getattr(frag, field)
+        if not isinstance(name, str):
+            continue
+        guess = closest_name(name, known)
+        if guess is not None:
+            out.append(diag("W402", f"{describe(fid, frag)}: field '{field}' names layer '{name}'; did you "
+                                    f"mean '{guess}'? (layer names must match exactly)", frag.span))
+    return out
+
+
+def _scene_needs(material: Material) -> dict[int, bool]:
+    """Per fragment: whether its value reads something a scene may lack (a
+    geometry layer or a bitmap). Unknown (on a cycle) counts as yes."""
+    frags = material.fragments
+    succ = successors(material)
+    needs: dict[int, bool] = {}
+    for fid in topological_order(material, succ):
+        f = frags[fid]
+        own = isinstance(f, Texture) or (isinstance(f, Geometry) and any(
+            getattr(f, n) for n in ("layer_r", "layer_g", "layer_b")))
+        needs[fid] = own or any(needs.get(r, True) for r in succ[fid])
+    return needs
+
+
+def _alternatives(material: Material) -> list[Diagnostic]:
+    frags = material.fragments
+    alts = [(fid, f) for fid, f in frags.items() if isinstance(f, Alternative)]
+    if not alts:
+        return []
+    needs = _scene_needs(material)
+    classes = equivalence_classes(material)
+    out = []
+    for fid, f in alts:
+        a, b = f.alt_a, f.alt_b
+        if a not in frags or b not in frags:
+            continue
+        if classes.get(a, a) == classes.get(b, b):
+            why = "paths A and B compute the same thing"
+        elif not needs.get(a, True):
+            why = (f"path A ({describe(a, frags[a])}) reads no geometry layer and no texture, so every "
+                   f"scene can render it")
+        else:
+            continue
+        out.append(diag("W403", f"{describe(fid, f)}: path B can never be chosen: {why}", f.span,
+                        [Note(f"path B is {describe(b, frags[b])}", frags[b].span)]))
+    return out
+
+
+def _division(material: Material, fid, f) -> list[Diagnostic]:
+    d = material.fragments.get(f.data_b) if f.data_b is not None else None
+    if not isinstance(d, Color):
+        return []
+    zero = [c for c, v in zip(_CHANNELS, d.rgb) if v == 0.0]
+    if not zero:
+        return []
+    which = " and ".join(zero)
+    return [diag("W404", f"{describe(fid, f)} divides by {describe(f.data_b, d)}, whose {which} "
+                         f"channel{'s are' if len(zero) > 1 else ' is'} 0; the result there is inf or nan",
+                 f.span, [Note("the divisor is here", d.span)])]
+
+
+def _outputs(material: Material) -> list[Diagnostic]:
+    out = []
+    by_label: dict[str, list] = {}
+    for fid, f in material.outputs():
+        label = f.label
+        if isinstance(label, str) and label not in OUTPUT_LABELS:
+            guess = closest_name(label, OUTPUT_LABELS, 2)
+            hint = f"; did you mean '{guess}'?" if guess else ""
+            out.append(diag("W405", f"{describe(fid, f)}: label '{label}' is not one of "
+                                    f"{', '.join(OUTPUT_LABELS)}, so renderers may ignore it{hint}", f.span))
+        if f.front is None and f.back is None:
+            out.append(diag("W406", f"{describe(fid, f)} '{label}' has neither front nor back linked, so "
+                                    f"surfaces using it are invisible", f.span))
+        if isinstance(label, str):
+            earlier = by_label.setdefault(label, [])
+            if earlier:
+                out.append(diag("W407", f"{describe(fid, f)} is another '{label}' output; renderers use "
+                                        f"only the last, so the earlier one is ignored", f.span,
+                                [Note(f"earlier '{label}' output {describe(e, ef)}", ef.span)
+                                 for e, ef in earlier]))
+            earlier.append((fid, f))
+    return out
+
+
+def lint_material(material: Material) -> list[Diagnostic]:
+    """Warnings W400-W407 for ``material``: unused bindings first, then the rest in
+    fragment order per rule. Never raises."""
+    frags = material.fragments
+    out = _unused_bindings(material)
+    alive = live(material)
+    if material.outputs():      # without outputs, E207 already says everything is dead
+        out += _dead(material, alive)
+    for fid, f in frags.items():
+        if isinstance(f, (Geometry, Texture)):
+            out += _layer_typos(fid, f)
+        elif isinstance(f, Blender) and f.type == BlendType.DIVIDE:
+            out += _division(material, fid, f)
+    out += _alternatives(material)
+    out += _outputs(material)
+    return out

@@ -1,0 +1,164 @@
+"""Constant folding and exact algebraic identities.
+
+Every value the folder computes comes from ``semantics`` (``constant_value`` and
+the helpers it is built from): there is one table of what fragments compute,
+and the runtime reads the same one.  So a fold to NaN or inf (``0/0``,
+``inf - inf``, a ramp looked up at NaN) is exactly the value the runtime would
+produce, and the folder keeps it rather than refusing or "fixing" it.
+
+Rules, applied to each fragment once its inputs are done (topological order):
+
+1. A fragment whose value cannot depend on the surface becomes one ``color``
+   fragment with that value, in the same slot (same id, span and name).
+   Only the inputs the fragment reads count: a non-fade blender ignores its
+   control, and a matrix whose 3x3 block is all zeros ignores its input.
+2. Identities, only where the result is bitwise the input for every input, NaN
+   and -0.0 included, so folding can never change what a renderer shows:
+   ``x*1``, ``1*x``, ``x/1``, ``x-(+0)``, ``x+(-0)``, ``(-0)+x``; fade with a
+   control exactly 1 (gives A) or exactly 0 (gives B; ``-0.0 == 0`` selects B in
+   semantics.FADE too); ``min(x, +inf)``, ``max(x, -inf)``; a matrix whose 3x3
+   block is the identity (semantics.matrix is exact there).  Each constant
+   must hold the identity value in all three channels.
+   NOT identities, deliberately: ``x+(+0)`` (``-0.0 + 0.0`` is ``+0.0``),
+   ``x-(-0)`` (the same sum), ``x*0`` (NaN and inf), ``0/x``.
+   The fragment is then replaced by re-pointing every link to it at its input.
+3. A clamp of a clamp in the same direction becomes one clamp with the tighter
+   limit: IEEE minimum (maximum) is associative, NaN propagating and -0 < +0
+   included, so ``min(min(x, a), b) == min(x, min(a, b))`` bit for bit.
+
+Fragments replaced by re-pointing stay in the graph, now unlinked; the prune
+pass after this one removes them (and the inputs only they used).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from ..ir import (Blender, BlendType, Clamp, Color, Material, Matrix, Output, ref_fields,
+                  remap_refs)
+from ..semantics import RULES, SCALAR, clamp as clamp_value, constant_value, matrix_rows
+from .cycles import topological_order
+
+_ONE = (1.0, 1.0, 1.0)
+_IDENTITY_ROWS = (((0, 1.0),), ((1, 1.0),), ((2, 1.0),))
+
+
+@dataclass(frozen=True)
+class FoldStats:
+    constants: int = 0     # fragments replaced by a color
+    identities: int = 0    # fragments bypassed by an exact identity
+    clamps: int = 0        # clamp-of-clamp pairs combined
+
+    @property
+    def total(self) -> int:
+        return self.constants + self.identities + self.clamps
+
+
+def _all(value, pred) -> bool:
+    return value is not None and all(pred(c) for c in value)
+
+
+def _is_pos_zero(x: float) -> bool:
+    return x == 0.0 and math.copysign(1.0, x) > 0
+
+
+def _is_neg_zero(x: float) -> bool:
+    return x == 0.0 and math.copysign(1.0, x) < 0
+
+
+def _read_inputs(frag) -> tuple[str, ...]:
+    """The link fields whose value the fragment's result depends on."""
+    if isinstance(frag, Blender) and frag.type != BlendType.FADE:
+        return ("data_a", "data_b")
+    if isinstance(frag, Matrix) and not any(matrix_rows(frag)):
+        return ()
+    return ref_fields(frag)
+
+
+def _identity_target(frag, const):
+    """The input that ``frag`` equals bit for bit, or None."""
+    if isinstance(frag, Blender):
+        a, b = frag.data_a, frag.data_b
+        ca, cb = const.get(a), const.get(b)
+        t = frag.type
+        if t == BlendType.MULTIPLY:
+            if cb == _ONE:
+                return a
+            if ca == _ONE:
+                return b
+        elif t == BlendType.DIVIDE:
+            if cb == _ONE:
+                return a
+        elif t == BlendType.SUBTRACT:
+            if _all(cb, _is_pos_zero):
+                return a
+        elif t == BlendType.ADD:
+            if _all(cb, _is_neg_zero):
+                return a
+            if _all(ca, _is_neg_zero):
+                return b
+        elif t == BlendType.FADE:
+            cc = const.get(frag.control)
+            if _all(cc, lambda c: c == 1.0):
+                return a
+            if _all(cc, lambda c: c == 0.0):
+                return b
+    elif isinstance(frag, Clamp):
+        if frag.min and all(x == math.inf for x in frag.limit):
+            return frag.data
+        if not frag.min and all(x == -math.inf for x in frag.limit):
+            return frag.data
+    elif isinstance(frag, Matrix):
+        if matrix_rows(frag) == _IDENTITY_ROWS:
+            return frag.data
+    return None
+
+
+def fold_constants_counted(material: Material) -> tuple[Material, FoldStats]:
+    """``fold_constants`` and how many of each rule it applied."""
+    frags = material.fragments
+    alias: dict[int, int] = {}          # replaced id -> the id its users now link to
+    const: dict[int, tuple] = {}        # id -> value, for fragments now known constant
+    new: dict[int, object] = {}
+    n_const = n_ident = n_clamp = 0
+    for fid in topological_order(material):
+        frag = remap_refs(frags[fid], alias)
+        if isinstance(frag, Color):
+            const[fid] = frag.rgb
+            new[fid] = frag
+            continue
+        rule = RULES[frag.TYPE]
+        if not rule.surface_dependent and rule.constant is not None:
+            reads = [getattr(frag, n) for n in _read_inputs(frag)]
+            if all(r is None or r in const for r in reads):
+                value = constant_value(frag, const)
+                frag = Color(*value, span=frag.span, name=frag.name)
+                const[fid] = value
+                new[fid] = frag
+                n_const += 1
+                continue
+        target = _identity_target(frag, const)
+        if target is not None and target in frags and not isinstance(frags[target], Output):
+            alias[fid] = target
+            n_ident += 1
+        elif isinstance(frag, Clamp) and isinstance(new.get(frag.data), Clamp) \
+                and new[frag.data].min is frag.min:
+            inner = new[frag.data]
+            limit = clamp_value(SCALAR, frag, inner.limit)
+            frag = dataclasses.replace(frag, red=limit[0], green=limit[1], blue=limit[2], data=inner.data)
+            n_clamp += 1
+        new[fid] = frag
+    if not new and not alias:
+        return material, FoldStats()
+    out = {fid: new[fid] if fid in new else remap_refs(f, alias) for fid, f in frags.items()}
+    bindings = tuple(b if b.fragment not in alias else dataclasses.replace(b, fragment=alias[b.fragment])
+                     for b in material.bindings)
+    folded = dataclasses.replace(material, fragments=out, bindings=bindings)
+    return folded, FoldStats(n_const, n_ident, n_clamp)
+
+
+def fold_constants(material: Material) -> Material:
+    """The material with constant subgraphs folded to colors and exact identities
+    bypassed (see the module docstring for the rules and why each is exact)."""
+    return fold_constants_counted(material)[0]

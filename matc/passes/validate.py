@@ -1,0 +1,218 @@
+"""The structural check: every field holds what its wire kind can carry, every
+link lands, and the graph has what a receiver needs.
+
+Ranges matc enforces (E208), beyond what the kinds themselves imply:
+
+* ``normal_falloff`` (light, reflection, transparency): in [0, 1], as the
+  published text defines it (0 flat, 1 randomly distributed normals); NaN is
+  outside every range.
+* ``refraction_index``: finite and > 0.  Indices below 1 are physical (leaving
+  a denser medium), but 0, negatives, NaN and inf mean nothing to a refraction.
+* ``diffusion`` (volume): finite and >= 0, an amount of scattering.
+* Colours (color, clamp limits, volume colour, ramp colours) and matrix
+  coefficients are unrestricted: the text says values may lie outside [0, 1]
+  "at both ends", and NaN/inf are legal values of the arithmetic (semantics.py).
+
+Links matc requires (E210): both inputs of a blender, and the control of a fade;
+the input of a clamp, matrix, ramp, noise and texture; at least one path of an
+alternative; and a texture's bitmap node.  A link to an output fragment is E211,
+from anywhere: outputs are roots.
+"""
+from __future__ import annotations
+
+import math
+from enum import IntEnum
+
+from ..diagnostics import Diagnostic, diag
+from ..ir import (BOOL, ENUM, MATRIX16, MAX_FRAGMENTS, NAME, NAME_MAX_BYTES, NO_NODE, NODE,
+                  RAMP_MAX_POINTS, RAMP_POINTS, REAL, REF, Alternative, Blender, BlendType,
+                  FRAGMENT_CLASSES, Fragment, Material, Output, RampPoint, Texture, wire_fields)
+from ..irprint import describe
+from .cycles import is_id
+
+_U32_MAX = 0xFFFFFFFF
+
+
+def _is_real(v) -> bool:
+    return isinstance(v, float)
+
+
+def _unit(x: float) -> bool:
+    return 0.0 <= x <= 1.0
+
+
+def _positive(x: float) -> bool:
+    return 0.0 < x < math.inf
+
+
+def _non_negative(x: float) -> bool:
+    return 0.0 <= x < math.inf
+
+
+# field name -> (test, what the range is, in words)
+_RANGES = {
+    "normal_falloff": (_unit, "in [0, 1]"),
+    "refraction_index": (_positive, "finite and greater than 0"),
+    "diffusion": (_non_negative, "finite and at least 0"),
+}
+
+# What each required link is for, to say in the message.
+_NEEDS = {
+    "data_a": "its A input", "data_b": "its B input", "control": "a control input",
+    "data": "an input", "mapping": "an input to look up",
+}
+
+
+def _show(v) -> str:
+    text = repr(v)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _enum_choices(enum) -> str:
+    return ", ".join(f"{m.name.lower()} ({int(m)})" for m in enum)
+
+
+def _required_links(frag) -> tuple[str, ...]:
+    if isinstance(frag, Blender):
+        return ("data_a", "data_b", "control") if frag.type == BlendType.FADE else ("data_a", "data_b")
+    return tuple(n for n in ("data", "mapping") if hasattr(frag, n))
+
+
+class _Checker:
+    def __init__(self, material: Material):
+        self.frags = material.fragments
+        self.out: list[Diagnostic] = []
+
+    def report(self, code, fid, frag, text):
+        self.out.append(diag(code, f"{describe(fid, frag)}: {text}", getattr(frag, "span", None)))
+
+    def fragment(self, fid, frag):
+        if not is_id(fid):
+            self.report("E200", fid, frag, f"fragment id {_show(fid)} is not an integer")
+        if not isinstance(frag, Fragment) or type(frag) not in FRAGMENT_CLASSES.values():
+            self.report("E200", fid, frag, f"{_show(frag)} is not a fragment")
+            return
+        for wf in wire_fields(frag):
+            self.field(fid, frag, wf, getattr(frag, wf.name))
+        self.links(fid, frag)
+
+    def field(self, fid, frag, wf, v):
+        where = f"field '{wf.name}'"
+        kind = wf.kind
+        if kind == REAL:
+            if not _is_real(v):
+                self.report("E200", fid, frag, f"{where} must be a real number, not {_show(v)}")
+            elif wf.name in _RANGES:
+                test, words = _RANGES[wf.name]
+                if not test(v):
+                    self.report("E208", fid, frag, f"{where} is {v!r}; it must be {words}")
+        elif kind == ENUM:
+            if not is_id(v):
+                self.report("E200", fid, frag, f"{where} must be one of {_enum_choices(wf.enum)}, not {_show(v)}")
+            elif isinstance(v, IntEnum) and not isinstance(v, wf.enum):
+                self.report("E200", fid, frag, f"{where} holds {type(v).__name__}.{v.name}, not a "
+                                               f"{wf.enum.__name__}")
+            elif v not in {int(m) for m in wf.enum}:
+                self.report("E201", fid, frag,
+                            f"{where} is {int(v)}, which the protocol does not define; "
+                            f"it must be one of {_enum_choices(wf.enum)}")
+        elif kind == BOOL:
+            if not isinstance(v, bool):
+                self.report("E200", fid, frag, f"{where} must be true or false, not {_show(v)}")
+        elif kind == NODE:
+            if not is_id(v) or not 0 <= v <= _U32_MAX:
+                self.report("E200", fid, frag, f"{where} must be a node id (0 to {_U32_MAX}), not {_show(v)}")
+        elif kind == NAME:
+            self.name(fid, frag, where, v)
+        elif kind == REF:
+            self.ref(fid, frag, where, v)
+        elif kind == MATRIX16:
+            if not isinstance(v, (tuple, list)) or len(v) != 16 or not all(_is_real(x) for x in v):
+                self.report("E200", fid, frag, f"{where} must be 16 real numbers, not {_show(v)}")
+        elif kind == RAMP_POINTS:
+            self.points(fid, frag, where, v)
+
+    def name(self, fid, frag, where, v):
+        if not isinstance(v, str):
+            self.report("E200", fid, frag, f"{where} must be a string, not {_show(v)}")
+            return
+        if "\0" in v:
+            self.report("E200", fid, frag, f"{where} contains a NUL character, which ends the string on the wire")
+            return
+        try:
+            n = len(v.encode("utf-8"))
+        except UnicodeEncodeError:
+            self.report("E200", fid, frag, f"{where} is not valid Unicode text: {_show(v)}")
+            return
+        if n > NAME_MAX_BYTES:
+            self.report("E202", fid, frag,
+                        f"{where} {v!r} is {n} bytes of UTF-8; at most {NAME_MAX_BYTES} survive "
+                        f"the reference receiver")
+
+    def ref(self, fid, frag, where, v):
+        if v is None:
+            return
+        if not is_id(v):
+            self.report("E200", fid, frag, f"{where} must be a fragment id or nothing, not {_show(v)}")
+        elif v not in self.frags:
+            self.report("E206", fid, frag, f"{where} links to %{v}, which does not exist")
+        elif isinstance(self.frags[v], Output):
+            target = describe(v, self.frags[v])
+            if isinstance(frag, Output):
+                self.report("E211", fid, frag, f"{where} links to {target}; an output takes a "
+                                               f"value, not another output")
+            else:
+                self.report("E211", fid, frag, f"{where} links to {target}; outputs are roots "
+                                               f"and feed no other fragment")
+
+    def points(self, fid, frag, where, pts):
+        if not isinstance(pts, (tuple, list)) or not all(
+                isinstance(p, RampPoint) and all(_is_real(x) for x in (p.pos, p.red, p.green, p.blue))
+                for p in pts):
+            self.report("E200", fid, frag, f"{where} must be ramp points of 4 real numbers, not {_show(pts)}")
+            return
+        if not pts:
+            self.report("E205", fid, frag, f"{where} is empty; the reference sender does not send a ramp "
+                                           f"without points")
+            return
+        if len(pts) > RAMP_MAX_POINTS:
+            self.report("E204", fid, frag, f"{where} has {len(pts)} points; at most {RAMP_MAX_POINTS} fit "
+                                           f"one packet")
+        for i in range(1, len(pts)):
+            a, b = pts[i - 1].pos, pts[i].pos
+            if not a < b:
+                self.report("E203", fid, frag,
+                            f"{where}: point {i + 1} at position {b!r} does not come after point {i} "
+                            f"at {a!r}; positions must be strictly increasing")
+                break
+        else:
+            if pts[0].pos != pts[0].pos:  # a lone NaN position: no order test can catch it
+                self.report("E208", fid, frag, f"{where}: point 1 has position nan; positions must be numbers")
+
+    def links(self, fid, frag):
+        for name in _required_links(frag):
+            if getattr(frag, name) is None:
+                why = " (a fade mixes A and B by it)" if name == "control" else ""
+                self.report("E210", fid, frag, f"field '{name}' is not linked; it needs {_NEEDS[name]}{why}")
+        if isinstance(frag, Alternative) and frag.alt_a is None and frag.alt_b is None:
+            self.report("E210", fid, frag, "fields 'alt_a' and 'alt_b' are both unlinked; an alternative "
+                                           "needs at least one path")
+        if isinstance(frag, Texture) and frag.bitmap == NO_NODE:
+            self.report("E210", fid, frag, "field 'bitmap' names no bitmap node, so there is nothing to "
+                                           "look up")
+
+
+def validate(material: Material) -> list[Diagnostic]:
+    """Errors E200-E211 for ``material``, fragments in material order, then the
+    material-wide ones (E209, E207). Never raises, whatever the fields hold."""
+    check = _Checker(material)
+    for fid, frag in material.fragments.items():
+        check.fragment(fid, frag)
+    n = len(material.fragments)
+    if n > MAX_FRAGMENTS:
+        check.out.append(diag("E209", f"material '{material.name}' has {n} fragments; 16-bit fragment "
+                                      f"ids number at most {MAX_FRAGMENTS}", material.span))
+    if not any(isinstance(f, Output) for f in material.fragments.values()):
+        check.out.append(diag("E207", f"material '{material.name}' has no output fragment, so it has "
+                                      f"no effect", material.span))
+    return check.out
