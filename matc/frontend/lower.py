@@ -419,6 +419,8 @@ class MaterialLowering:
 
     def arg_value(self, p: Param, e, env: Env, bld: Builder, call: A.Call):
         if e is _DEFAULT:
+            if p.kind.startswith("enum:"):
+                return ENUM_WORDS[p.kind[5:]][p.default]
             return p.default
         if e is None:
             return None
