@@ -81,9 +81,18 @@ def _lint(paths, kind) -> list[Diagnostic]:
         for m in inp.materials:
             _, pd = run_pipeline(m, optimise=False)
             diags += pd
-            if not has_errors(pd):
+            # Suspicions about a graph that is already wrong are noise.
+            if not has_errors(pd) and not has_errors(_within(inp.diagnostics, m)):
                 diags += lint_material(m)
     return _sorted(_dedupe(diags))
+
+
+def _within(diags, m: Material):
+    s = m.span
+    if s is None:
+        return list(diags)
+    return [d for d in diags if d.span is None or (d.span.file == s.file and
+            (s.line, s.col) <= (d.span.line, d.span.col) <= (s.end_line or 10**9, s.end_col or 10**9))]
 
 
 def _dedupe(diags):

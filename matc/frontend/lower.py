@@ -183,7 +183,10 @@ class MaterialLowering:
         links = {}
         for p in OUTPUT_PARAMS:
             e = args.get(p.name)
-            links[p.name] = None if e is None else self.lower(e, env, self.main)
+            try:
+                links[p.name] = None if e is None else self.lower(e, env, self.main)
+            except _Fail:     # reported; keep the output so no "no output" error follows
+                links[p.name] = None
         self.main.add(ir.Output(out.label, links["front"], links["back"], span=out.span))
 
     def lower_binding(self, name: str):
@@ -382,7 +385,13 @@ class MaterialLowering:
         params = tuple(Param(n, "frag") for n, _ in fn.params)
         args = self.bind_args(f"function '{fn.name}'", params, e.args, e.span)
         thunks = {n: Thunk(args[n], env) for n, _ in fn.params}
-        return self.lower(fn.body, Env(thunks, env.calls + (fn.name,)), bld)
+        first_new = bld.next_id
+        root = self.lower(fn.body, Env(thunks, env.calls + (fn.name,)), bld)
+        if root is not None and root >= first_new:
+            # The fragment the call produces is reported at the call, not in the body.
+            import dataclasses
+            bld.fragments[root] = dataclasses.replace(bld.fragments[root], span=e.span)
+        return root
 
     def bind_args(self, what: str, params: tuple, args: list, span: Span) -> dict:
         """Match positional and keyword arguments to parameters: name -> expression."""
