@@ -17,6 +17,17 @@ import tempfile
 from pathlib import Path
 from typing import Optional
 
+import sys
+
+# Lark uses the third-party `regex` module when it is installed, which costs
+# ~30 ms of start-up for nothing this grammar needs; the stdlib `re` is enough.
+if "regex" not in sys.modules:
+    sys.modules["regex"] = None  # makes `import regex` fail fast inside lark
+    try:
+        import lark  # noqa: F401
+    finally:
+        del sys.modules["regex"]
+
 from lark import Lark, Token, Transformer, v_args
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
 
