@@ -84,6 +84,12 @@ class ScalarMath:
     def mul(a, b):
         return a * b
 
+    segment = staticmethod(lambda v, positions: ramp_segment(v, positions))
+
+    @staticmethod
+    def take(seq, i):
+        return seq[i]
+
 
 SCALAR = ScalarMath()
 
@@ -142,29 +148,55 @@ def matrix(xp, frag: Matrix, x):
     return tuple(out)
 
 
+def ramp_segment(v, positions) -> int:
+    """Scalar ``segment``: the first i with positions[i] <= v < positions[i+1], or -1."""
+    for i in range(len(positions) - 1):
+        if positions[i] <= v < positions[i + 1]:
+            return i
+    return -1
+
+
 def ramp(xp, frag: Ramp, x):
-    """Scalar-only ramp lookup (the evaluator vectorises its own, same rule)."""
+    """Ramp lookup, written once for every ``xp`` (the folder's scalars and the
+    evaluator's arrays).  Besides the common operations it uses ``xp.segment(v,
+    positions)`` (see :func:`ramp_segment`) and ``xp.take(seq, i)``.
+
+    Every branch is computed and then selected with ``where``, so the scalar and
+    the array paths perform the same IEEE operations in the same order."""
     v = x[int(frag.channel)]
     pts = frag.points
     if not pts:
         return BLACK
-    if v != v:
-        return (math.nan,) * 3
-    if v <= pts[0].pos:
-        return pts[0].rgb
-    if v >= pts[-1].pos:
-        return pts[-1].rgb
-    for p0, p1 in zip(pts, pts[1:]):
-        if p0.pos <= v < p1.pos:
-            break
-    else:  # unordered points (from decoded data): last colour, like "above the end"
-        return pts[-1].rgb
+    nan = math.nan
+    first, last = pts[0], pts[-1]
+    if len(pts) == 1:
+        return tuple(xp.where(xp.isnan(v), nan, c) for c in first.rgb)
+    pos = tuple(p.pos for p in pts)
+    i = xp.segment(v, pos)
+    found = i >= 0
+    j = xp.where(found, i, 0)
+    k = j + 1
+    p0, p1 = xp.take(pos, j), xp.take(pos, k)
     if frag.type == RampType.SQUARE:
-        return p0.rgb if (v - p0.pos) <= (p1.pos - v) else p1.rgb
-    t = xp.div(v - p0.pos, p1.pos - p0.pos)
-    if frag.type == RampType.SMOOTH:
-        t = t * t * (3.0 - 2.0 * t)
-    return tuple(c0 * (1.0 - t) + c1 * t for c0, c1 in zip(p0.rgb, p1.rgb))
+        lower = (v - p0) <= (p1 - v)
+    else:
+        t = xp.div(v - p0, p1 - p0)
+        if frag.type == RampType.SMOOTH:
+            t = t * t * (3.0 - 2.0 * t)
+    out = []
+    for ch in range(3):
+        col = tuple(p.rgb[ch] for p in pts)
+        c0, c1 = xp.take(col, j), xp.take(col, k)
+        if frag.type == RampType.SQUARE:
+            val = xp.where(lower, c0, c1)
+        else:
+            val = c0 * (1.0 - t) + c1 * t
+        # unordered points (from decoded data): last colour, like "above the end"
+        val = xp.where(found, val, last.rgb[ch])
+        val = xp.where(v >= last.pos, last.rgb[ch], val)
+        val = xp.where(v <= first.pos, first.rgb[ch], val)
+        out.append(xp.where(xp.isnan(v), nan, val))
+    return tuple(out)
 
 
 # --------------------------------------------------------------------------- the table
