@@ -130,6 +130,11 @@ def clamp(xp, frag: Clamp, x):
     return tuple(f(x[i], lim) for i, lim in enumerate(frag.limit))
 
 
+#: GLSL for clamp, by the ``min`` field: helpers of backends/glsl.py that are
+#: xp.minimum/xp.maximum (GLSL's own min()/max() leave NaN and -0.0 open).
+CLAMP_GLSL = {True: "matc_minimum({x}, {limit})", False: "matc_maximum({x}, {limit})"}
+
+
 def matrix_rows(frag: Matrix):
     """Per output channel, the (input channel, coefficient) terms that count."""
     m = frag.matrix
