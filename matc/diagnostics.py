@@ -78,6 +78,22 @@ CODES: dict[str, Code] = {c.code: c for c in (
     Code("E501", "unknown-command", _E, "A command id that is not a material command matc reads."),
     Code("E502", "bad-encoding", _E, "Bytes that do not decode as the field they should hold."),
     Code("E503", "bad-json", _E, "JSON that does not follow the matc graph schema."),
+    # reading VML (the Uni-Verse tools' XML scenes)
+    Code("E600", "vml-not-well-formed", _E, "XML that is not well formed; what comes before the error still converts."),
+    Code("E601", "vml-bad-value", _E, "A VML field whose text cannot be read as its type (number, vector, boolean, id); the default is used."),
+    Code("W602", "vml-odd-value", _W, "A VML value in an unusual format (1.0f, 1,5, 1.#INF, hex, surrounding spaces) that was read anyway."),
+    Code("E603", "vml-bad-enum", _E, "A VML enumeration name that the protocol does not define; the default is used."),
+    Code("W604", "vml-unknown-element", _W, "A VML element matc does not know; it is ignored."),
+    Code("W605", "vml-missing-field", _W, "A VML field the schema requires is missing; the documented default is used."),
+    Code("W606", "vml-dangling-reference", _W, "A VML link to a fragment the material does not have; read as no link, as a Verse reader does."),
+    Code("W607", "vml-duplicate", _W, "A VML id, field or name given twice; the later one is used, as on a Verse server."),
+    Code("E608", "vml-bad-id", _E, "A VML fragment or node without a usable id (a letter followed by digits); it is skipped."),
+    Code("W609", "vml-encoding", _W, "A VML file that declares no encoding and is not UTF-8; read as Latin-1."),
+    Code("W610", "vml-missing-layer", _W, "A geometry or texture fragment names a layer that its geometry or bitmap node in the file does not have."),
+    Code("W611", "vml-missing-node", _W, "A VML link to a node (bitmap, BRDF) that is not in the file."),
+    Code("W612", "vml-no-materials", _W, "A VML file without any material node."),
+    # writing graphs back as source (matc import)
+    Code("W620", "not-expressible", _W, "A graph feature the language cannot write (a missing required link, a link to an output, a label that is not a name); the imported source approximates it."),
     # the command line
     Code("E900", "io-error", _E, "An output file cannot be written."),
     Code("E901", "usage", _E, "The command line asks for something matc cannot do."),
