@@ -1,0 +1,793 @@
+"""VML (the Uni-Verse tools' XML scene format) -> fragment graphs and bitmaps.
+
+Every ``node-material`` becomes an ir.Material whose fragment ids are the
+numbers of the VML ids (``f3`` -> 3) and whose spans point at the XML lines,
+so that every later diagnostic (validation, lint) lands on the element it is
+about.  ``node-bitmap`` layers are kept (``load_vml_scene``) so that a texture
+fragment can be baked with the bitmap it names.
+
+Real VML is messy, so this reader is lenient and says what it did: unknown
+elements are skipped, missing fields take the IR's documented defaults, links
+that name no fragment are read as "no link" (as wire-format.md says a reader
+should), a later fragment with an id already used replaces the earlier (as the
+server does), numbers in odd formats (``1.0f``, ``1,5``, ``1.#INF``, hex) are
+read and flagged, undeclared Latin-1 is read as Latin-1.  XML that is not well
+formed stops the parse; what was complete before the error still converts.
+
+Only the standard library is used (xml.parsers.expat, for line numbers), and
+numpy is never imported here.
+"""
+from __future__ import annotations
+
+import difflib
+import math
+import re
+import xml.parsers.expat as expat
+from dataclasses import dataclass, field
+from typing import Optional
+
+from .. import ir
+from ..diagnostics import Diagnostic, Note, diag
+from ..ir import Span
+
+# --------------------------------------------------------------------------- a small DOM
+
+
+@dataclass(eq=False)
+class Element:
+    tag: str
+    attrs: dict
+    line: int
+    col: int                      # 1-based
+    children: list = field(default_factory=list)
+    parts: list = field(default_factory=list)   # character data
+    closed: bool = False
+    text_line: int = 0            # where the character data starts
+
+    @property
+    def text(self) -> str:
+        return "".join(self.parts)
+
+    def span(self, file: str) -> Span:
+        return Span(file, self.line, self.col, self.line, self.col + len(self.tag) + 1)
+
+    def find(self, tag: str) -> Optional["Element"]:
+        for c in self.children:
+            if c.tag == tag:
+                return c
+        return None
+
+
+def _parse_xml(data: bytes, file: str, diags: list) -> tuple[Optional[Element], str]:
+    """The document as Elements, and its text (for carets under diagnostics)."""
+    encoding = None
+    if not _declares_encoding(data):
+        try:
+            data.decode("utf-8")
+        except UnicodeDecodeError as e:
+            line = data[:e.start].count(b"\n") + 1
+            diags.append(diag("W609", f"{file} declares no encoding and is not UTF-8 (byte 0x{data[e.start]:02x} "
+                                      f"on line {line}); read as Latin-1",
+                              Span(file, line, 1, line, 2)))
+            encoding = "ISO-8859-1"
+    root_holder: list[Element] = []
+    stack: list[Element] = []
+    p = expat.ParserCreate(encoding)
+
+    def start(tag, attrs):
+        el = Element(tag, attrs, p.CurrentLineNumber, p.CurrentColumnNumber + 1)
+        if stack:
+            stack[-1].children.append(el)
+        else:
+            root_holder.append(el)
+        stack.append(el)
+
+    def end(tag):
+        stack.pop().closed = True
+
+    def chars(text):
+        if stack:
+            el = stack[-1]
+            if not el.parts:
+                el.text_line = p.CurrentLineNumber
+            el.parts.append(text)
+
+    p.StartElementHandler = start
+    p.EndElementHandler = end
+    p.CharacterDataHandler = chars
+    p.buffer_text = True
+    try:
+        p.Parse(data, True)
+    except expat.ExpatError as e:
+        cut = [el for el in stack if el.tag == "node-material"]
+        notes = [Note(f"material node {el.attrs.get('id', '?')} is cut off by this error and is not converted",
+                      el.span(file)) for el in cut]
+        diags.append(diag("E600", f"the XML is not well formed: {expat.ErrorString(e.code)}; "
+                                  f"what comes before line {e.lineno} still converts",
+                          Span(file, e.lineno, e.offset + 1, e.lineno, e.offset + 2), notes))
+    try:
+        text = data.decode(encoding or _declared_encoding(data) or "utf-8", errors="replace")
+    except LookupError:
+        text = data.decode("latin-1")
+    return (root_holder[0] if root_holder else None), text
+
+
+_DECL = re.compile(rb"^\s*<\?xml[^>]*encoding\s*=\s*[\"']([A-Za-z0-9._-]+)[\"']")
+
+
+def _declared_encoding(data: bytes) -> Optional[str]:
+    m = _DECL.match(data[:200])
+    return m.group(1).decode("ascii") if m else None
+
+
+def _declares_encoding(data: bytes) -> bool:
+    return _declared_encoding(data) is not None or data[:2] in (b"\xff\xfe", b"\xfe\xff")
+
+
+# --------------------------------------------------------------------------- bitmaps
+
+_LAYER_TYPES = {"layer-uint1": ("uint1", 1.0), "layer-uint8": ("uint8", 255.0),
+                "layer-uint16": ("uint16", 65535.0), "layer-real32": ("real32", None),
+                "layer-real64": ("real64", None)}
+TILE = 8
+
+
+@dataclass(frozen=True)
+class BitmapLayer:
+    name: str
+    type: str                 # uint1, uint8, uint16, real32, real64
+    values: tuple             # width*height*depth floats, index x + width*(y + height*z)
+    scale: Optional[float]    # integer layers: the type's maximum; None for real layers
+    span: Optional[Span] = None
+
+    def normalised(self) -> tuple:
+        """Values as a texture lookup sees them: integer layers divided by
+        the type's maximum, as the published text says for integer layers."""
+        return self.values if self.scale is None else tuple(v / self.scale for v in self.values)
+
+
+@dataclass(frozen=True)
+class Bitmap:
+    node_id: int
+    name: str
+    width: int
+    height: int
+    depth: int
+    layers: dict              # name -> BitmapLayer, in file order
+    span: Optional[Span] = None
+
+    def as_array(self, layer: str):
+        """One layer, normalised, as a float64 array of shape (depth, height, width)."""
+        import numpy as np
+        lay = self.layers[layer]
+        return np.asarray(lay.normalised(), dtype=np.float64).reshape(self.depth, self.height, self.width)
+
+
+# --------------------------------------------------------------------------- results
+
+
+@dataclass
+class VmlResult:
+    materials: list = field(default_factory=list)      # ir.Material
+    diagnostics: list = field(default_factory=list)
+    bitmaps: dict = field(default_factory=dict)        # node id -> Bitmap
+    #: per material name: the VML node id it came from ("n3"), for comments in imported source
+    origins: dict = field(default_factory=dict)
+    text: str = ""
+
+
+def load_vml(data: bytes, source: str) -> VmlResult:
+    """Every material node of a VML document, with diagnostics; never raises."""
+    return load_vml_scene(data, source)
+
+
+def load_vml_scene(data: bytes, source: str) -> VmlResult:
+    """Materials, bitmaps (``.bitmaps``: node id -> Bitmap) and diagnostics."""
+    diags: list[Diagnostic] = []
+    try:
+        root, text = _parse_xml(data, source, diags)
+    except Exception as e:   # expat itself failing (e.g. an encoding it cannot load)
+        diags.append(diag("E600", f"cannot read {source} as XML: {e}", Span(source, 1, 1, 1, 2)))
+        return VmlResult([], diags)
+    from ..report import remember_source
+    remember_source(source, text)
+    res = VmlResult(diagnostics=diags, text=text)
+    if root is None:
+        if not any(d.code == "E600" for d in diags):
+            diags.append(diag("E600", f"{source} holds no XML element", Span(source, 1, 1, 1, 2)))
+        return res
+    _Reader(source, res).read(root)
+    return res
+
+
+# --------------------------------------------------------------------------- numbers
+
+_PLAIN = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?\Z")
+_MSVC = re.compile(r"([+-]?)\d+(\.\d*)?#(INF|IND|QNAN|SNAN)\d*\Z", re.I)
+_SPECIAL = {"nan": math.nan, "+nan": math.nan, "-nan": math.nan, "inf": math.inf, "+inf": math.inf,
+            "-inf": -math.inf, "infinity": math.inf, "+infinity": math.inf, "-infinity": -math.inf}
+
+
+def read_real(text: str) -> tuple[Optional[float], Optional[str]]:
+    """A VML number: (value, None) for a plain decimal, (value, how) for an odd
+    format read anyway, (None, why) for text that is no number."""
+    t = text.strip()
+    if _PLAIN.match(t):
+        return float(t), None
+    low = t.lower()
+    if low in _SPECIAL:
+        return _SPECIAL[low], None
+    m = _MSVC.match(t)
+    if m:   # Microsoft C runtime's printf of inf and NaN: 1.#INF, -1.#IND, 1.#QNAN
+        kind = m.group(3).upper()
+        v = math.nan if kind != "INF" else (-math.inf if m.group(1) == "-" else math.inf)
+        return v, f"'{t}' is how Microsoft's C library printed {'infinity' if kind == 'INF' else 'NaN'}"
+    if t[-1:] in ("f", "F") and _PLAIN.match(t[:-1]):
+        return float(t[:-1]), f"'{t}' has a C float suffix"
+    if t.count(",") == 1 and "." not in t and _PLAIN.match(t.replace(",", ".")):
+        return float(t.replace(",", ".")), f"'{t}' uses a decimal comma"
+    if re.match(r"[+-]?0[xX]", t):
+        try:
+            if re.match(r"[+-]?0[xX][0-9a-fA-F]+\Z", t):
+                return float(int(t, 16)), f"'{t}' is a hexadecimal integer"
+            return float.fromhex(t), f"'{t}' is a C99 hexadecimal float"
+        except (ValueError, OverflowError):
+            pass
+    if not t:
+        return None, "is empty"
+    return None, f"'{_short(t)}' is not a number"
+
+
+def _short(t: str) -> str:
+    return t if len(t) <= 30 else t[:27] + "..."
+
+
+# --------------------------------------------------------------------------- fragment table
+
+# How each VML element name maps to a fragment field.  Kinds: real, enum, bool,
+# node, str, ref, vec3 (three reals spread over three fields), matrix, ramp.
+_ENUM_PREFIX = {"light": "LIGHT", "noise": "NOISE", "blend": "BLEND", "ramp_type": "RAMP",
+                "ramp_channel": "RAMP"}
+# Names the published text or older tools used for the same values.
+_ENUM_ALIASES = {"light": {"BACK": ir.LightType.BACK_DIRECT},
+                 "ramp_channel": {}, "ramp_type": {}, "noise": {}, "blend": {}}
+
+
+@dataclass(frozen=True)
+class _F:
+    element: str
+    kind: str
+    fields: tuple          # IR field names
+    required: bool = True  # missing: a diagnostic (else silently the default)
+    enum: Optional[str] = None
+
+
+_TABLE: dict[str, tuple[type, tuple]] = {
+    "fragment-color": (ir.Color, (_F("color", "vec3", ("red", "green", "blue")),)),
+    "fragment-light": (ir.Light, (_F("type", "enum", ("type",), enum="light"),
+                                  _F("normal_falloff", "real", ("normal_falloff",)),
+                                  _F("brdf", "node", ("brdf",), False),
+                                  _F("brdf_r", "str", ("brdf_r",), False),
+                                  _F("brdf_g", "str", ("brdf_g",), False),
+                                  _F("brdf_b", "str", ("brdf_b",), False))),
+    "fragment-reflection": (ir.Reflection, (_F("normal_falloff", "real", ("normal_falloff",)),)),
+    "fragment-transparency": (ir.Transparency, (_F("normal_falloff", "real", ("normal_falloff",)),
+                                                _F("refraction_index", "real", ("refraction_index",)))),
+    # Not in the published schema; read with the wire field names.
+    "fragment-volume": (ir.Volume, (_F("diffusion", "real", ("diffusion",)),
+                                    _F("color", "vec3", ("col_r", "col_g", "col_b")))),
+    "fragment-view": (ir.View, ()),
+    "fragment-geometry": (ir.Geometry, (_F("layer_r", "str", ("layer_r",)), _F("layer_g", "str", ("layer_g",)),
+                                        _F("layer_b", "str", ("layer_b",)))),
+    "fragment-texture": (ir.Texture, (_F("bitmap", "node", ("bitmap",)),
+                                      _F("layer_r", "str", ("layer_r",)), _F("layer_g", "str", ("layer_g",)),
+                                      _F("layer_b", "str", ("layer_b",)),
+                                      _F("filtered", "bool", ("filtered",), False),
+                                      _F("mapping", "ref", ("mapping",)))),
+    "fragment-noise": (ir.Noise, (_F("type", "enum", ("type",), enum="noise"),
+                                  _F("mapping", "ref", ("mapping",), False))),
+    "fragment-blender": (ir.Blender, (_F("type", "enum", ("type",), enum="blend"),
+                                      _F("data_a", "ref", ("data_a",), False),
+                                      _F("data_b", "ref", ("data_b",), False),
+                                      _F("control", "ref", ("control",), False))),
+    "fragment-clamp": (ir.Clamp, (_F("min", "bool", ("min",)),
+                                  _F("color", "vec3", ("red", "green", "blue")),
+                                  _F("data", "ref", ("data",), False))),
+    "fragment-matrix": (ir.Matrix, (_F("matrix", "matrix", ("matrix",)), _F("data", "ref", ("data",), False))),
+    "fragment-ramp": (ir.Ramp, (_F("type", "enum", ("type",), enum="ramp_type"),
+                                _F("channel", "enum", ("channel",), enum="ramp_channel"),
+                                _F("mapping", "ref", ("mapping",), False),
+                                _F("ramp", "ramp", ("points",)))),
+    "fragment-animation": (ir.Animation, (_F("label", "str", ("label",)),)),
+    "fragment-alternative": (ir.Alternative, (_F("alt_a", "ref", ("alt_a",), False),
+                                              _F("alt_b", "ref", ("alt_b",), False))),
+    "fragment-output": (ir.Output, (_F("label", "str", ("label",)),
+                                    _F("front", "ref", ("front",), False),
+                                    _F("back", "ref", ("back",), False))),
+}
+
+# Three-channel values may also be written one element per channel, with the
+# wire field names.
+_SPLIT_VEC3 = {("fragment-color", "color"): ("red", "green", "blue"),
+               ("fragment-clamp", "color"): ("red", "green", "blue"),
+               ("fragment-volume", "color"): ("col_r", "col_g", "col_b")}
+# Element names seen in other writers for the same field.
+_FIELD_ALIASES = {("fragment-texture", "control"): "mapping", ("fragment-output", "type"): "label",
+                  ("fragment-volume", "col"): "color", ("fragment-clamp", "limit"): "color"}
+
+_KNOWN_NODES = ("node-object", "node-geometry", "node-material", "node-bitmap", "node-curve",
+                "node-text", "node-audio")
+_ID = re.compile(r"[a-z](\d+)\Z")
+_BOOL = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}
+
+
+class _Reader:
+    def __init__(self, file: str, res: VmlResult):
+        self.file = file
+        self.res = res
+        self.diags = res.diagnostics
+
+    def sp(self, el: Element) -> Span:
+        return el.span(self.file)
+
+    def text_span(self, el: Element) -> Span:
+        line = el.text_line or el.line
+        return Span(self.file, line, el.col if line == el.line else 1, line,
+                    (el.col if line == el.line else 1) + max(1, len(el.text.strip())))
+
+    def warn(self, code, msg, el, notes=()):
+        self.diags.append(diag(code, msg, self.sp(el) if isinstance(el, Element) else el, notes))
+
+    # ------------------------------------------------------------------ document
+    def read(self, root: Element):
+        if root.tag != "vml":
+            self.warn("W604", f"the document element is <{root.tag}>, not <vml>; reading its nodes anyway", root)
+        nodes = [c for c in root.children if c.closed]
+        node_ids: dict[str, Element] = {}
+        for n in nodes:
+            nid = n.attrs.get("id")
+            if n.tag not in _KNOWN_NODES:
+                self.warn("W604", f"unknown element <{n.tag}> ignored (VML nodes are "
+                                  f"{', '.join(t for t in _KNOWN_NODES)})" + _hint(n.tag, _KNOWN_NODES), n)
+                continue
+            if nid is not None and nid in node_ids:
+                self.warn("W607", f"node id '{nid}' is used twice; the later node replaces the earlier", n,
+                          [Note("first used here", self.sp(node_ids[nid]))])
+            if nid is not None:
+                node_ids[nid] = n
+        self.nodes = node_ids
+        # Bitmaps first, so that texture fragments can be checked against their layers.
+        for n in nodes:
+            if n.tag == "node-bitmap" and node_ids.get(n.attrs.get("id")) is n:
+                self.bitmap(n)
+        self.geometry_layers = self._geometry_layers_by_material(nodes)
+        names: dict[str, Element] = {}
+        mats = [n for n in nodes if n.tag == "node-material" and node_ids.get(n.attrs.get("id"), n) is n]
+        for n in mats:
+            m = self.material(n)
+            if m is None:
+                continue
+            if m.name in names:
+                self.warn("W607", f"two material nodes are named '{m.name}'", n,
+                          [Note("the first is here", self.sp(names[m.name]))])
+            names.setdefault(m.name, n)
+            self.res.materials.append(m)
+            self.res.origins.setdefault(m.name, n.attrs.get("id", ""))
+        if not mats:
+            self.warn("W612", f"{self.file} has no material node", root)
+
+    def _geometry_layers_by_material(self, nodes) -> dict:
+        """material node id -> {layer names} of the geometry of every object that
+        links to it (through a "material" or any other label), with where they came from."""
+        out: dict[str, tuple[set, list]] = {}
+        for obj in nodes:
+            if obj.tag != "node-object":
+                continue
+            links = obj.find("links")
+            if links is None:
+                continue
+            geos, mats = [], []
+            for ln in links.children:
+                if ln.tag != "link":
+                    continue
+                target = self.nodes.get(ln.attrs.get("node", ""))
+                if target is None:
+                    continue
+                if target.tag == "node-geometry":
+                    geos.append(target)
+                elif target.tag == "node-material":
+                    mats.append(target.attrs.get("id"))
+            layers, where = set(), []
+            for g in geos:
+                lay = g.find("layers")
+                if lay is not None:
+                    layers |= {c.attrs.get("name", "") for c in lay.children}
+                    where.append(g)
+            for mid in mats:
+                got = out.setdefault(mid, (set(), []))
+                got[0].update(layers)
+                got[1].extend(where)
+        return out
+
+    # ------------------------------------------------------------------ ids
+    def node_id(self, text: str, el: Element, what: str) -> Optional[int]:
+        t = text.strip()
+        if t == "" or t.lower() == "none":
+            return None
+        m = _ID.match(t)
+        if m:
+            v = int(m.group(1))
+        elif t.isdigit():
+            v = int(t)
+        else:
+            self.warn("E601", f"{what} '{_short(t)}' is not a node id such as n4; read as no node", self.text_span(el))
+            return None
+        if v >= ir.NO_NODE:
+            return None if v == ir.NO_NODE else self._bad_node(v, el, what)
+        return v
+
+    def _bad_node(self, v, el, what):
+        self.warn("E601", f"{what} {v} does not fit a 32-bit node id; read as no node", self.text_span(el))
+        return None
+
+    # ------------------------------------------------------------------ material
+    def material(self, n: Element) -> Optional[ir.Material]:
+        nid = n.attrs.get("id", "")
+        name = n.attrs.get("name") or nid or "material"
+        frag_el = n.find("fragments")
+        for c in n.children:
+            if c.tag not in ("fragments", "tags"):
+                self.warn("W604", f"unknown element <{c.tag}> in material node ignored", c)
+        span = self.sp(n)
+        if frag_el is None:
+            self.warn("W605", f"material node {nid or name!r} has no <fragments>; it is empty", n)
+            return ir.Material(name, {}, span)
+        frags: dict[int, ir.Fragment] = {}
+        where: dict[int, Element] = {}
+        pending: list[tuple[Element, int]] = []
+        for el in frag_el.children:
+            if el.tag not in _TABLE:
+                self.warn("W604", f"unknown fragment element <{el.tag}> ignored" + _hint(el.tag, _TABLE), el)
+                continue
+            fid = self.frag_id(el)
+            if fid is None:
+                continue
+            if fid in where:
+                self.warn("W607", f"fragment id f{fid} is used twice in material '{name}'; the later "
+                                  "fragment replaces the earlier, as on a Verse server", el,
+                          [Note("the replaced fragment", self.sp(where[fid]))])
+                del frags[fid]
+            where[fid] = el
+            frags[fid] = None   # placeholder: keeps file order
+            pending.append((el, fid))
+        self.ids = set(where)
+        self.mat_name = name
+        self.mat_id = nid
+        for el, fid in pending:
+            if where[fid] is el:
+                frags[fid] = self.fragment(el)
+        # Fragments without an id attribute get fresh ids after the largest one.
+        return ir.Material(name, {i: f for i, f in frags.items() if f is not None}, span)
+
+    def frag_id(self, el: Element) -> Optional[int]:
+        raw = el.attrs.get("id")
+        if raw is None:
+            self.warn("E608", f"<{el.tag}> has no id attribute; it is skipped", el)
+            return None
+        m = _ID.match(raw.strip())
+        if m is None and raw.strip().isdigit():
+            m = re.match(r"(\d+)\Z", raw.strip())
+        if m is None:
+            self.warn("E608", f"fragment id '{_short(raw)}' is not a letter followed by digits (such as f3); "
+                              "the fragment is skipped", el)
+            return None
+        v = int(m.group(1))
+        if v > ir.MAX_FRAGMENTS:
+            self.warn("E608", f"fragment id {raw} is above {ir.MAX_FRAGMENTS}, the largest 16-bit "
+                              "fragment id; the fragment is skipped", el)
+            return None
+        return v
+
+    def fragment(self, el: Element) -> ir.Fragment:
+        cls, specs = _TABLE[el.tag]
+        by_elem = {s.element: s for s in specs}
+        values: dict = {}
+        seen: dict[str, Element] = {}
+        split: dict[str, float] = {}
+        for c in el.children:
+            key = _FIELD_ALIASES.get((el.tag, c.tag), c.tag)
+            chan = self._split_channel(el.tag, c.tag)
+            if chan is not None:
+                v = self.real(c, f"<{c.tag}>")
+                if v is not None:
+                    split[chan] = v
+                seen.setdefault(c.tag, c)
+                continue
+            spec = by_elem.get(key)
+            if spec is None:
+                allowed = [s.element for s in specs]
+                self.warn("W604", f"<{el.tag}> has no field <{c.tag}>; ignored"
+                          + (_hint(c.tag, allowed) or (f" (its fields: {', '.join(allowed)})" if allowed else "")), c)
+                continue
+            if key in seen:
+                self.warn("W607", f"<{c.tag}> is given twice in {el.tag}; the later one is used", c,
+                          [Note("first given here", self.sp(seen[key]))])
+            seen[key] = c
+            self.field(el, spec, c, values)
+        if split:
+            vec = next((s for s in specs if s.kind == "vec3"), None)
+            if vec is not None and vec.element not in seen:
+                seen[vec.element] = el
+                for f in vec.fields:
+                    values[f] = split.get(f, 0.0)
+                missing = [f for f in vec.fields if f not in split]
+                if missing:
+                    self.warn("W605", f"{el.tag} gives no <{missing[0]}>; using 0.0", el)
+        for s in specs:
+            if s.element not in seen and s.required:
+                default = self.default(cls, s)
+                self.warn("W605", f"{el.tag} {el.attrs.get('id', '')} has no <{s.element}>; "
+                                  f"using the default {default}", el)
+        if cls is ir.Color or cls is ir.Clamp:
+            for f in ("red", "green", "blue"):
+                values.setdefault(f, 0.0)
+        try:
+            frag = cls(**values, span=self.sp(el))
+        except TypeError:   # pragma: no cover - the table covers every required field
+            frag = cls(span=self.sp(el))
+        self.check_layers(el, frag)
+        return frag
+
+    def _split_channel(self, tag: str, child: str) -> Optional[str]:
+        for (t, _elem), chans in _SPLIT_VEC3.items():
+            if t == tag and child in chans:
+                return child
+        return None
+
+    def default(self, cls, s: _F) -> str:
+        import dataclasses
+        fs = {f.name: f for f in dataclasses.fields(cls)}
+        vals = []
+        for name in s.fields:
+            f = fs[name]
+            d = f.default if f.default is not dataclasses.MISSING else 0.0
+            vals.append(d)
+        if s.kind == "enum":
+            return vals[0].name.lower()
+        if s.kind == "vec3":
+            return " ".join(repr(v) for v in vals)
+        if s.kind == "matrix":
+            return "(the identity)"
+        if s.kind == "ramp":
+            return "(no points)"
+        if s.kind == "str":
+            return repr(vals[0])
+        return repr(vals[0])
+
+    # ------------------------------------------------------------------ fields
+    def field(self, frag_el: Element, s: _F, c: Element, values: dict):
+        what = f"<{c.tag}> of {frag_el.tag} {frag_el.attrs.get('id', '')}".rstrip()
+        k = s.kind
+        if k == "real":
+            v = self.real(c, what)
+            if v is not None:
+                values[s.fields[0]] = v
+        elif k == "vec3":
+            vec = self.reals(c, what, 3)
+            if vec is not None:
+                values.update(zip(s.fields, vec))
+        elif k == "matrix":
+            vec = self.reals(c, what, 16)
+            if vec is not None:
+                values["matrix"] = tuple(vec)
+        elif k == "enum":
+            v = self.enum(c, s.enum, what)
+            if v is not None:
+                values[s.fields[0]] = v
+        elif k == "bool":
+            t = c.text.strip().lower()
+            if t in _BOOL:
+                values[s.fields[0]] = _BOOL[t]
+            else:
+                self.warn("E601", f"{what} is '{_short(c.text.strip())}', not true or false; using the default",
+                          self.text_span(c))
+        elif k == "str":
+            raw = c.text
+            t = raw.strip()
+            if t != raw and t:
+                self.warn("W602", f"{what} {raw!r} has white space around it; read as {t!r}", self.text_span(c))
+            values[s.fields[0]] = t
+        elif k == "node":
+            v = self.node_id(c.text, c, what)
+            values[s.fields[0]] = ir.NO_NODE if v is None else v
+            if v is not None and f"n{v}" not in self.nodes:
+                self.warn("W611", f"{what} names node n{v}, which is not in this file "
+                                  "(it may exist on the server)", self.text_span(c))
+        elif k == "ref":
+            values[s.fields[0]] = self.ref(c, what)
+        elif k == "ramp":
+            values["points"] = self.ramp(c, what)
+
+    def real(self, c: Element, what: str) -> Optional[float]:
+        v, how = read_real(c.text)
+        if v is None:
+            self.warn("E601", f"{what} {how}; using the default", self.text_span(c))
+        elif how:
+            self.warn("W602", f"{what}: {how}; read as {v!r}", self.text_span(c))
+        return v
+
+    def reals(self, c: Element, what: str, n: int) -> Optional[list]:
+        text = c.text.strip()
+        items = text.split()
+        if len(items) != n and "," in text:
+            alt = [t for t in re.split(r"[\s,]+", text) if t]
+            if len(alt) == n:
+                items = alt
+        out, odd = [], []
+        for t in items:
+            v, how = read_real(t)
+            if v is None:
+                self.warn("E601", f"{what}: {how}; using the default", self.text_span(c))
+                return None
+            if how:
+                odd.append(how)
+            out.append(v)
+        if len(out) != n:
+            self.warn("E601", f"{what} holds {len(out)} number{'s' if len(out) != 1 else ''}, not {n}; "
+                              "using the default", self.text_span(c))
+            return None
+        if odd:
+            self.warn("W602", f"{what}: {odd[0]}" + (f" (and {len(odd) - 1} more)" if len(odd) > 1 else "")
+                      + f"; read as {' '.join(repr(v) for v in out)}", self.text_span(c))
+        return out
+
+    def enum(self, c: Element, kind: str, what: str):
+        enum = ir.ENUMS[kind]
+        t = c.text.strip()
+        word = t.upper()
+        for pre in ("VN_M_", "M_"):
+            if word.startswith(pre):
+                word = word[len(pre):]
+                break
+        p = _ENUM_PREFIX[kind] + "_"
+        if word.startswith(p):
+            word = word[len(p):]
+        if word in enum.__members__:
+            return enum[word]
+        if word in _ENUM_ALIASES[kind]:
+            v = _ENUM_ALIASES[kind][word]
+            self.warn("W602", f"{what} '{t}' is the published text's name; read as {v.name.lower()}",
+                      self.text_span(c))
+            return v
+        if t.isdigit() and int(t) in {int(m) for m in enum}:
+            return enum(int(t))
+        names = [f"VN_M_{_ENUM_PREFIX[kind]}_{m.name}" for m in enum]
+        self.warn("E603", f"{what} '{_short(t)}' is not one of {', '.join(names)}; using "
+                          f"{names[0]}" + _hint(t, names), self.text_span(c))
+        return None
+
+    def ref(self, c: Element, what: str) -> ir.Ref:
+        t = c.text.strip()
+        if t == "" or t.lower() == "none":
+            return None
+        m = _ID.match(t)
+        if m is None and t.isdigit():
+            m = re.match(r"(\d+)\Z", t)
+        if m is None:
+            self.warn("E601", f"{what} '{_short(t)}' is not a fragment id such as f3; read as no link",
+                      self.text_span(c))
+            return None
+        v = int(m.group(1))
+        if v == 0xFFFF:
+            return None
+        if v not in self.ids:
+            have = ", ".join(f"f{i}" for i in sorted(self.ids)) or "none"
+            self.warn("W606", f"{what} names {t}, which is no fragment of material '{self.mat_name}' "
+                              f"(it has {have}); read as no link", self.text_span(c))
+            return None
+        return v
+
+    def ramp(self, c: Element, what: str) -> tuple:
+        pts = []
+        for p in c.children:
+            if p.tag != "ramppoint":
+                self.warn("W604", f"unknown element <{p.tag}> in a ramp ignored", p)
+                continue
+            pos_text = p.attrs.get("pos")
+            if pos_text is None:
+                self.warn("E601", "<ramppoint> has no pos attribute; the point is skipped", p)
+                continue
+            pos, how = read_real(pos_text)
+            if pos is None:
+                self.warn("E601", f"<ramppoint pos=\"{_short(pos_text)}\"> {how}; the point is skipped", p)
+                continue
+            if how:
+                self.warn("W602", f"ramp point position: {how}; read as {pos!r}", p)
+            rgb = self.reals(p, "<ramppoint>", 3)
+            if rgb is None:
+                continue
+            pts.append(ir.RampPoint(pos, *rgb))
+        return tuple(pts)
+
+    # ------------------------------------------------------------------ layer names
+    def check_layers(self, el: Element, frag):
+        if isinstance(frag, ir.Texture):
+            bm = self.res.bitmaps.get(frag.bitmap)
+            if bm is None:
+                return
+            have, where = set(bm.layers), f"bitmap node n{bm.node_id} '{bm.name}'"
+        elif isinstance(frag, ir.Geometry):
+            got = self.geometry_layers.get(self.mat_id)
+            if not got or not got[0]:
+                return
+            have = got[0]
+            where = ", ".join(f"geometry node {g.attrs.get('id')} '{g.attrs.get('name', '')}'" for g in got[1])
+        else:
+            return
+        for f in ("layer_r", "layer_g", "layer_b"):
+            name = getattr(frag, f)
+            if name and name not in have:
+                c = el.find(f) or el
+                self.warn("W610", f"{el.tag} {el.attrs.get('id', '')} reads layer '{name}' ({f}), which "
+                                  f"{where} does not have" + _hint(name, sorted(have)),
+                          self.text_span(c) if c is not el else self.sp(el))
+
+    # ------------------------------------------------------------------ bitmaps
+    def bitmap(self, n: Element):
+        nid_text = n.attrs.get("id", "")
+        m = _ID.match(nid_text)
+        if m is None:
+            self.warn("E608", f"bitmap node id '{_short(nid_text)}' is not a letter followed by digits; "
+                              "the bitmap is skipped", n)
+            return
+        nid = int(m.group(1))
+        dims_el = n.find("dimensions")
+        dims = self.reals(dims_el, "<dimensions>", 3) if dims_el is not None else None
+        if dims is None or any(d != int(d) or d < 0 or d > 65535 for d in dims):
+            self.warn("E601", f"bitmap node {nid_text} has no usable <dimensions> (three sizes, "
+                              "width height depth); the bitmap is skipped", dims_el or n)
+            return
+        w, h, d = (int(x) for x in dims)
+        d = max(d, 1)
+        layers = {}
+        lay_el = n.find("layers")
+        for lay in (lay_el.children if lay_el is not None else []):
+            if lay.tag not in _LAYER_TYPES:
+                self.warn("W604", f"unknown bitmap layer element <{lay.tag}> ignored"
+                          + _hint(lay.tag, _LAYER_TYPES), lay)
+                continue
+            lname = lay.attrs.get("name", "")
+            ltype, scale = _LAYER_TYPES[lay.tag]
+            values = [0.0] * (w * h * d)
+            tiles = lay.find("tiles")
+            covered = 0
+            for t in (tiles.children if tiles is not None else []):
+                if t.tag != "tile":
+                    continue
+                try:
+                    tx, ty, tz = (int(t.attrs.get(k, "")) for k in ("tile_x", "tile_y", "tile_z"))
+                except ValueError:
+                    self.warn("E601", "<tile> needs integer tile_x, tile_y and tile_z; the tile is skipped", t)
+                    continue
+                vals = self.reals(t, f"<tile> of layer '{lname}'", TILE * TILE)
+                if vals is None:
+                    continue
+                for j in range(TILE):
+                    for i in range(TILE):
+                        x, y = tx * TILE + i, ty * TILE + j
+                        if x < w and y < h and 0 <= tz < d:
+                            values[x + w * (y + h * tz)] = vals[j * TILE + i]
+                covered += 1
+            need = -(-w // TILE) * -(-h // TILE) * d
+            if covered < need:
+                self.warn("W605", f"bitmap layer '{lname}' has {covered} of its {need} tiles; the rest read as 0",
+                          lay)
+            if lname in layers:
+                self.warn("W607", f"bitmap node {nid_text} has two layers named '{lname}'; the later is used", lay)
+            layers[lname] = BitmapLayer(lname, ltype, tuple(values), scale, self.sp(lay))
+        self.res.bitmaps[nid] = Bitmap(nid, n.attrs.get("name", ""), w, h, d, layers, self.sp(n))
+
+
+def _hint(word: str, candidates) -> str:
+    close = difflib.get_close_matches(word, sorted(candidates), n=1, cutoff=0.75)
+    return f"; did you mean '{close[0]}'?" if close else ""
