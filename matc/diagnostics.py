@@ -94,6 +94,12 @@ CODES: dict[str, Code] = {c.code: c for c in (
     Code("W612", "vml-no-materials", _W, "A VML file without any material node."),
     # writing graphs back as source (matc import)
     Code("W620", "not-expressible", _W, "A graph feature the language cannot write (a missing required link, a link to an output, a label that is not a name); the imported source approximates it."),
+    # evaluating and baking: the bake context and scene files
+    Code("E700", "missing-context", _E, "The material reads a geometry layer, bitmap or bitmap layer that the bake context (or scene file) does not provide."),
+    Code("E701", "nothing-to-bake", _E, "The material has no output with the requested label, or that output has no link on the requested side."),
+    Code("E702", "bad-scene", _E, "A scene file that is not JSON or does not follow matc-scene.schema.json."),
+    Code("E703", "bad-image", _E, "An image (texture bitmap, environment) that cannot be read."),
+    Code("N704", "scene-dropped", _N, "What a scene file made matc drop: outputs or sides the scene does not render, alternative paths it does not take."),
     # the command line
     Code("E900", "io-error", _E, "An output file cannot be written."),
     Code("E901", "usage", _E, "The command line asks for something matc cannot do."),
