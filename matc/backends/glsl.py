@@ -518,10 +518,15 @@ def _fragment_main(version, members, functions, target, output):
         assigns.append(f"    s.{n} = {var};")
     by_side = {sf.side: sf.name for sf, _ in functions if sf.label == output}
     body = ["void main()", "{", "    MatcSurface s;", *assigns]
-    for side, test in (("front", "gl_FrontFacing"), ("back", "!gl_FrontFacing")):
-        if side in by_side:
-            body.append(f"    if ({test}) {{ {_FRAG_OUT} = vec4({by_side[side]}(s), 1.0); return; }}")
-    body.append("    discard;   // a side the output does not link is invisible")
+    def draw(side):
+        return f"{_FRAG_OUT} = vec4({by_side[side]}(s), 1.0);"
+    if len(by_side) == 2:
+        body += ["    if (gl_FrontFacing)", f"        {draw('front')}", "    else", f"        {draw('back')}"]
+    else:
+        (side,) = by_side
+        body += [f"    if ({'!' if side == 'front' else ''}gl_FrontFacing)",
+                 "        discard;   // the side the output does not link is invisible",
+                 f"    {draw(side)}"]
     body.append("}")
     src = "\n".join(decls) + f"\nlayout(location = 0) out vec4 {_FRAG_OUT};\n\n" + "\n".join(body) + "\n"
     info = {"inputs": inputs, "output": {"name": _FRAG_OUT, "type": "vec4", "location": 0},
