@@ -4,7 +4,7 @@ from __future__ import annotations
 import click
 
 from ..compiler import compile_paths, emit
-from ..diagnostics import MatcError, Severity
+from ..diagnostics import Severity
 from .common import INPUT_KINDS, color_option, input_kind, show, trouble, write_output
 
 TARGETS = ["bytes", "json"]
@@ -83,6 +83,7 @@ def command(files, target, out, opt, emit_what, node_id, create_node, real64_ord
         except OSError as e:
             raise click.ClickException(f"cannot write {interface_out}: {e.strerror or e}")
     else:
+        from ..diagnostics import MatcError
         try:
             data = emit(res.program, target, node_id=node_id, create_node=create_node,
                         real64_order=real64_order)

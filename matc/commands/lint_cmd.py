@@ -8,7 +8,7 @@ import click
 from ..compiler import lint_paths
 from ..diagnostics import Severity
 from ..report import FORMATS
-from .common import INPUT_KINDS, color_option, input_kind, use_color, write_output
+from .common import INPUT_KINDS, color_option, input_kind, trouble, use_color, write_output
 
 FAIL_ON = {"error": Severity.ERROR, "warning": Severity.WARNING, "note": Severity.NOTE, "never": None}
 
@@ -41,5 +41,7 @@ def command(files, fmt, fail_on, out, input_format, color):
     else:
         text = FORMATS[fmt](diags)
     write_output(out, text.encode("utf-8"))
+    if trouble(diags):
+        raise SystemExit(2)
     limit = FAIL_ON[fail_on]
     raise SystemExit(1 if limit is not None and any(d.level >= limit for d in diags) else 0)
