@@ -1,0 +1,702 @@
+"""Evaluate a material's fragment graph at many surface points at once (numpy).
+
+API (stable; ``matc bake``, ``matc preview`` and ``matc bench`` build on it)::
+
+    evaluate(material, output="color", side="front", *, points, context,
+             dtype=np.float32) -> np.ndarray            # shape (N, 3), dtype
+    plane_points(width, height, *, context, samples=1, rows=None,
+                 side="front", dtype=np.float32) -> dict  # points of a bake plane
+    check_context(material, output, side, context, points=None) -> list[Diagnostic]
+    output_root(material, output, side) -> fragment id   # raises MatcError E701
+    load_image(path) -> Image                              # raises MatcError E703
+
+``points`` maps names to per-point values.  Scalars are arrays of shape (N,)
+or anything that broadcasts to it (a constant normal can be a 0-d value, so
+light on a flat plane is computed once, not N times); vectors are (N, 3)
+arrays or 3-tuples of such scalars:
+
+* ``"u"``, ``"v"`` (required): surface coordinates; N is ``len(points["u"])``.
+* ``"position"``: surface position (vector).
+* ``"normal"``: unit shading normal of the side being evaluated (for a back
+  side the caller passes the flipped normal).
+* ``"eye"``: unit vector from the surface towards the viewer.
+* ``"view"``: what the view fragment returns, the shading normal in eye space
+  ((0, 0, 1) facing the camera).
+* ``"layer:NAME"`` (optional): the value of geometry layer NAME, scalar or
+  vector; overrides ``context.layers``.
+
+``evaluate`` computes only the fragments that the chosen output side needs
+(an alternative only its chosen path; a non-fade blender not its control) and
+frees each intermediate array once its last reader is done.  ``dtype``
+float64 is the reference path: it gives, bit for bit, what the constant
+folder computes for constant subgraphs, because the arithmetic fragments
+(blender, clamp, matrix, ramp) run the very functions of ``matc.semantics``
+with a numpy ``xp``.  float32 is the fast path and keeps every operation in
+float32 (the one documented exception: nothing; noise wraps its lattice
+exactly with fmod instead of widening), so a float32 GLSL shader can match it.
+
+All numpy floating-point warnings are silenced: IEEE results (inf, NaN) are
+the documented values, see matc-language(7), section SEMANTICS.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from typing import Mapping, Optional
+
+import numpy as np
+
+from . import noise as noise_mod
+from .context import BakeContext, eye_frame, normalize
+from .diagnostics import Diagnostic, MatcError, diag
+from .ir import (Alternative, Animation, Blender, BlendType, Color, Fragment, Geometry, Light,
+                 LightType, Material, Matrix, Noise, Output, Reflection, Texture, Transparency,
+                 View, Volume, ref_fields)
+from .semantics import RULES, matrix_rows
+
+# --------------------------------------------------------------------------- the numpy xp
+
+
+class NumpyMath:
+    """``semantics``' xp namespace over numpy arrays of one dtype."""
+
+    def __init__(self, dtype):
+        self.dtype = np.dtype(dtype)
+
+    @staticmethod
+    def div(a, b):
+        return np.divide(a, b)
+
+    @staticmethod
+    def minimum(a, b):
+        r = np.minimum(a, b)
+        # IEEE 754-2019 minimum: of two equal values (only +-0 differ) the negative one.
+        return np.where((a == b) & np.signbit(a), a, np.where(a == b, b, r))
+
+    @staticmethod
+    def maximum(a, b):
+        r = np.maximum(a, b)
+        return np.where((a == b) & np.signbit(a), b, np.where(a == b, a, r))
+
+    @staticmethod
+    def where(cond, a, b):
+        return np.where(cond, a, b)
+
+    @staticmethod
+    def isnan(a):
+        return np.isnan(a)
+
+    @staticmethod
+    def mul(a, b):
+        return a * b
+
+    def segment(self, v, positions):
+        pos = np.asarray(positions, dtype=self.dtype)
+        v = np.asarray(v)
+        if pos.size >= 2 and bool(np.all(pos[1:] >= pos[:-1])):
+            # non-decreasing (no NaN): the last i with pos[i] <= v is the one segment holding v
+            i = np.searchsorted(pos, v, side="right") - 1
+            return np.where(i >= len(pos) - 1, -1, i)
+        i = np.full(v.shape, -1, dtype=np.int64)
+        for k in range(len(pos) - 2, -1, -1):   # descending, so the first segment wins
+            i = np.where((pos[k] <= v) & (v < pos[k + 1]), k, i)
+        return i
+
+    def take(self, seq, i):
+        return np.asarray(seq, dtype=self.dtype)[i]
+
+
+# --------------------------------------------------------------------------- images
+
+
+@dataclass(frozen=True)
+class Image:
+    """A decoded image: ``pixels`` (H, W, C) float32, linear (8/16-bit sRGB images
+    are decoded with the sRGB curve, alpha excepted), row 0 at the top."""
+    path: str
+    pixels: np.ndarray
+    channels: tuple
+
+    @property
+    def width(self) -> int:
+        return self.pixels.shape[1]
+
+    @property
+    def height(self) -> int:
+        return self.pixels.shape[0]
+
+    def channel(self, layer: str) -> Optional[int]:
+        """Which channel a bitmap layer name reads: an exact channel name (R, G,
+        B, A, Y, ...), or the Verse names color_r/g/b/a (a one-channel image
+        serves all three colours)."""
+        names = [c.upper() for c in self.channels]
+        if layer.upper() in names:
+            return names.index(layer.upper())
+        conv = {"color_r": "R", "color_g": "G", "color_b": "B", "color_a": "A", "alpha": "A"}.get(layer)
+        if conv is None:
+            return None
+        if conv in names:
+            return names.index(conv)
+        if conv in "RGB" and len(names) in (1, 2):   # grey or grey + alpha
+            return 0
+        return None
+
+
+def srgb_to_linear(c):
+    c = np.asarray(c, dtype=np.float32)
+    return np.where(c <= 0.04045, c / np.float32(12.92),
+                    ((c + np.float32(0.055)) / np.float32(1.055)) ** np.float32(2.4)).astype(np.float32)
+
+
+_IMAGES: dict = {}
+
+
+def load_image(path: str) -> Image:
+    """Read an image with OpenImageIO (any format it reads); cached by path and mtime."""
+    try:
+        st = os.stat(path)
+    except OSError as e:
+        raise MatcError([diag("E703", f"cannot read image {path}: {e.strerror or e}")])
+    key = (os.path.abspath(path), st.st_mtime_ns, st.st_size)
+    got = _IMAGES.get(key)
+    if got is not None:
+        return got
+    import OpenImageIO as oiio
+    inp = oiio.ImageInput.open(path)
+    if inp is None:
+        msg = oiio.geterror() or "not an image OpenImageIO can read"
+        raise MatcError([diag("E703", f"cannot read image {path}: {msg.strip()}")])
+    try:
+        spec = inp.spec()
+        px = inp.read_image(0, 0, 0, spec.nchannels, "float")
+    finally:
+        inp.close()
+    if px is None:
+        raise MatcError([diag("E703", f"cannot decode image {path}")])
+    px = np.asarray(px, dtype=np.float32).reshape(spec.height, spec.width, spec.nchannels)
+    names = tuple(spec.channelnames) or tuple(str(i) for i in range(spec.nchannels))
+    cs = (spec.get_string_attribute("oiio:ColorSpace") or "").lower()
+    integer = str(spec.format) in ("uint8", "uint16", "int8", "int16")
+    if integer and "srgb" in cs:
+        px = px.copy()
+        for c, name in enumerate(names):
+            if name.upper() != "A":
+                px[..., c] = srgb_to_linear(px[..., c])
+    img = Image(path, px, names)
+    if len(_IMAGES) > 16:
+        _IMAGES.clear()
+    _IMAGES[key] = img
+    return img
+
+
+def _image(context: BakeContext, node: int) -> Image:
+    src = context.bitmaps[node]
+    return src if isinstance(src, Image) else load_image(src)
+
+
+# --------------------------------------------------------------------------- the graph walk
+
+
+def output_root(material: Material, output: str = "color", side: str = "front") -> int:
+    """The fragment that ``output``'s ``side`` links to (the last output with
+    that label wins, as in the reference renderers)."""
+    outs = [(i, o) for i, o in material.outputs() if o.label == output]
+    if not outs:
+        have = ", ".join(sorted({o.label for _, o in material.outputs()})) or "none"
+        raise MatcError([diag("E701", f"material '{material.name}' has no '{output}' output (it has: {have})",
+                              material.span)])
+    _, out = outs[-1]
+    if side not in ("front", "back"):
+        raise MatcError([diag("E901", f"side must be front or back, not '{side}'")])
+    root = out.front if side == "front" else out.back
+    if root is None or root not in material.fragments:
+        other = "back" if side == "front" else "front"
+        hint = f"; it defines the {other} (--side {other})" if getattr(out, other) is not None else ""
+        raise MatcError([diag("E701", f"output '{output}' of material '{material.name}' has no {side} side, "
+                                      f"which is invisible{hint}", out.span)])
+    return root
+
+
+def chosen_path(frag: Alternative, fid: int, context: BakeContext):
+    """The link an alternative follows: the context's choice, or the other
+    path when the chosen one is not linked."""
+    pick = context.choice(fid, frag.name)
+    first, second = (frag.alt_b, frag.alt_a) if pick == "b" else (frag.alt_a, frag.alt_b)
+    return first if first is not None else second
+
+
+def reads(frag: Fragment, fid: int, context: BakeContext) -> list[int]:
+    """The links whose values ``frag``'s value depends on, under ``context``."""
+    if isinstance(frag, Alternative):
+        r = chosen_path(frag, fid, context)
+        return [] if r is None else [r]
+    if isinstance(frag, Blender) and frag.type != BlendType.FADE:
+        names = ("data_a", "data_b")
+    elif isinstance(frag, Matrix) and not any(matrix_rows(frag)):
+        names = ()
+    else:
+        names = ref_fields(frag)
+    return [getattr(frag, n) for n in names if getattr(frag, n) is not None]
+
+
+def needed(material: Material, root: int, context: BakeContext) -> list[int]:
+    """The fragments ``root`` needs, inputs before their readers (iterative, so
+    depth is not limited by Python's stack).  A cycle is an E300 error."""
+    frags = material.fragments
+    order: list[int] = []
+    state: dict[int, int] = {}      # 1 on the stack, 2 done
+    stack = [(root, False)]
+    while stack:
+        fid, expanded = stack.pop()
+        if expanded:
+            state[fid] = 2
+            order.append(fid)
+            continue
+        if state.get(fid) == 2:
+            continue
+        if fid not in frags:
+            raise MatcError([diag("E206", f"link to fragment {fid}, which does not exist")])
+        state[fid] = 1
+        stack.append((fid, True))
+        for r in reversed(reads(frags[fid], fid, context)):
+            s = state.get(r)
+            if s == 1:
+                raise MatcError([diag("E300", f"fragment {r} depends on itself", frags[r].span)])
+            if s != 2:
+                stack.append((r, False))
+    return order
+
+
+_ENV_READERS = (Light, Reflection, Transparency)
+
+
+def check_context(material: Material, output: str, side: str, context: BakeContext,
+                  points: Optional[Mapping] = None) -> list[Diagnostic]:
+    """What the context lacks for this output side: every layer, bitmap and
+    bitmap layer it reads that is not there (E700), unreadable images (E703)."""
+    diags: list[Diagnostic] = []
+    try:
+        root = output_root(material, output, side)
+        order = needed(material, root, context)
+    except MatcError as e:
+        return list(e.diagnostics)
+    points = points or {}
+    seen = set()
+    env_needed = False
+    for fid in order:
+        frag = material.fragments[fid]
+        if isinstance(frag, Geometry):
+            for layer in (frag.layer_r, frag.layer_g, frag.layer_b):
+                if layer and layer not in context.layers and f"layer:{layer}" not in points \
+                        and layer not in seen:
+                    seen.add(layer)
+                    diags.append(diag("E700", f"the material reads geometry layer '{layer}', which the bake "
+                                              f"context lacks; provide it with --layer {layer}=SOURCE (u, v, "
+                                              f"x, y, z, position, normal or numbers) or in the scene file",
+                                      frag.span))
+        elif isinstance(frag, Texture):
+            if frag.bitmap not in context.bitmaps:
+                if ("bitmap", frag.bitmap) not in seen:
+                    seen.add(("bitmap", frag.bitmap))
+                    diags.append(diag("E700", f"the material reads bitmap node {frag.bitmap}, which the bake "
+                                              f"context lacks; bind an image with --bitmap {frag.bitmap}=FILE",
+                                      frag.span))
+                continue
+            try:
+                img = _image(context, frag.bitmap)
+            except MatcError as e:
+                diags.extend(d for d in e.diagnostics if d not in diags)
+                continue
+            for layer in (frag.layer_r, frag.layer_g, frag.layer_b):
+                if layer and img.channel(layer) is None and (frag.bitmap, layer) not in seen:
+                    seen.add((frag.bitmap, layer))
+                    diags.append(diag("E700", f"bitmap node {frag.bitmap} ({img.path}) has no layer '{layer}'; "
+                                              f"its channels are {', '.join(img.channels)} (color_r/g/b/a "
+                                              f"read R, G, B, A)", frag.span))
+        elif isinstance(frag, _ENV_READERS):
+            env_needed = True
+    if env_needed and context.environment.kind == "image":
+        try:
+            load_image(context.environment.file or "")
+        except MatcError as e:
+            diags.extend(e.diagnostics)
+    return diags
+
+
+# --------------------------------------------------------------------------- evaluation
+
+
+def _vec(points: Mapping, key: str, default=None):
+    v = points.get(key, default)
+    if v is None:
+        raise MatcError([diag("E700", f"the surface points lack '{key}'")])
+    if isinstance(v, np.ndarray) and v.ndim == 2 and v.shape[1] == 3:
+        return (v[:, 0], v[:, 1], v[:, 2])
+    if isinstance(v, np.ndarray) and v.shape == (3,):
+        return (v[0], v[1], v[2])
+    return tuple(v)
+
+
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+class _Evaluator:
+    def __init__(self, material: Material, points: Mapping, context: BakeContext, dtype):
+        self.m = material
+        self.ctx = context
+        self.dt = np.dtype(dtype)
+        self.xp = NumpyMath(self.dt)
+        self.points = points
+        self._cache: dict = {}
+
+    # -- inputs -------------------------------------------------------------
+    def c(self, x):
+        """A constant in the evaluation dtype."""
+        return self.dt.type(x)
+
+    def cvec(self, v):
+        return tuple(self.dt.type(x) for x in v)
+
+    def arr(self, x):
+        return np.asarray(x, dtype=self.dt) if not isinstance(x, np.ndarray) or x.dtype != self.dt else x
+
+    def pvec(self, key):
+        got = self._cache.get(key)
+        if got is None:
+            got = tuple(self.arr(c) for c in _vec(self.points, key))
+            self._cache[key] = got
+        return got
+
+    def pscalar(self, key):
+        got = self._cache.get(key)
+        if got is None:
+            got = self.arr(self.points[key])
+            self._cache[key] = got
+        return got
+
+    # -- context ------------------------------------------------------------
+    def layer(self, name: str, channel: int):
+        """Channel ``channel`` of layer ``name``: a scalar layer's value, or
+        component ``channel`` of an XYZ layer."""
+        if not name:
+            return self.c(0.0)
+        key = f"layer:{name}"
+        if key in self.points:
+            v = self.points[key]
+            if isinstance(v, tuple) or (isinstance(v, np.ndarray) and v.ndim == 2):
+                return self.pvec(key)[channel]
+            return self.pscalar(key)
+        src = self.ctx.layers.get(name)
+        if src is None:
+            raise MatcError([diag("E700", f"the material reads geometry layer '{name}', which the bake context "
+                                          f"lacks; provide it with --layer {name}=SOURCE")])
+        if isinstance(src, tuple):
+            return self.c(src[0] if len(src) == 1 else src[channel])
+        if src in ("u", "v"):
+            return self.pscalar(src)
+        if src in ("x", "y", "z"):
+            return self.pvec("position")["xyz".index(src)]
+        return self.pvec(src)[channel]
+
+    def lights(self):
+        """Per light: (colour triple, direction L as a 3-tuple, attenuation)."""
+        out = []
+        for light in self.ctx.lights:
+            col = self.cvec(light.color)
+            if light.kind == "directional":
+                out.append((col, self.cvec(normalize(light.vector, "light direction")), self.c(1.0)))
+                continue
+            pos = self.pvec("position")
+            d = tuple(self.c(light.vector[i]) - pos[i] for i in range(3))
+            d2 = _dot(d, d)
+            inv = self.c(1.0) / np.sqrt(d2)
+            L = tuple(np.where(d2 > 0, di * inv, self.c(0.0)) for di in d)
+            att = np.where(d2 > 0, self.c(1.0) / d2, self.c(0.0))
+            out.append((col, L, att))
+        return out
+
+    def env(self, d):
+        """The environment seen along direction ``d`` (unit 3-tuple)."""
+        e = self.ctx.environment
+        if e.kind == "uniform":
+            return self.cvec(e.color)
+        if e.kind == "sky":
+            t = (self.c(1.0) + d[2]) * self.c(0.5)
+            return tuple(self.c(g) + (self.c(z) - self.c(g)) * t for z, g in zip(e.zenith, e.ground))
+        img = load_image(e.file or "")
+        one = self.c(1.0)
+        u = self.c(0.5) + np.arctan2(d[1], d[0]) * self.c(1.0 / (2.0 * math.pi))
+        v = self.c(0.5) + np.arcsin(np.clip(d[2], -one, one)) * self.c(1.0 / math.pi)
+        return self.sample(img, (0, 1, 2) if img.pixels.shape[2] >= 3 else (0, 0, 0), u, v, True,
+                           clamp_v=True)
+
+    def irradiance(self, n, falloff):
+        """Ambient light at normal ``n``: the environment's cosine-weighted mean
+        over the hemisphere, normalised so a uniform environment gives its colour."""
+        e = self.ctx.environment
+        if e.kind == "uniform":
+            return self.cvec(e.color)
+        if e.kind == "sky":
+            # a linear-in-z environment has irradiance a + b * (2/3) n.z exactly; random
+            # normals (falloff) average n to n * (1 - f/2)
+            nz = n[2] * (self.c(1.0) - falloff * self.c(0.5))
+            t = (self.c(1.0) + nz * self.c(2.0 / 3.0)) * self.c(0.5)
+            return tuple(self.c(g) + (self.c(z) - self.c(g)) * t for z, g in zip(e.zenith, e.ground))
+        img = load_image(e.file or "")
+        lat = (np.arange(img.height, dtype=np.float64) + 0.5) / img.height * math.pi - math.pi / 2
+        w = np.cos(lat)[:, None]
+        px = img.pixels.astype(np.float64)
+        mean = [(px[..., min(c, px.shape[2] - 1)] * w).sum() / (w.sum() * img.width) for c in range(3)]
+        return self.cvec(mean)
+
+    def falloff(self, frag):
+        f = frag.normal_falloff
+        return self.c(min(max(f, 0.0), 1.0) if f == f else 0.0)
+
+    def sample(self, img: Image, chans, u, v, filtered: bool, clamp_v: bool = False):
+        """Bitmap look-up at (u, v): u rightwards, v upwards, repeat wrap (v
+        clamps instead when ``clamp_v``); bilinear between texel centres when
+        ``filtered``, else the nearest texel.  NaN/inf coordinates give NaN."""
+        dt, zero, one = self.dt, self.c(0.0), self.c(1.0)
+        u, v = np.broadcast_arrays(self.arr(u), self.arr(v))
+        ok = np.isfinite(u) & np.isfinite(v)
+        u, v = np.where(ok, u, zero), np.where(ok, v, zero)
+        fu = u - np.floor(u)
+        fu = np.where(fu >= one, zero, fu)
+        if clamp_v:
+            fv = np.clip(v, zero, one)
+        else:
+            fv = v - np.floor(v)
+            fv = np.where(fv >= one, zero, fv)
+        H, W = img.height, img.width
+        planes = [img.pixels[..., c].astype(dt, copy=False) for c in range(img.pixels.shape[2])]
+        if not filtered:
+            ix = np.minimum(np.floor(fu * self.c(W)).astype(np.int64), W - 1)
+            iy = np.minimum(np.floor(fv * self.c(H)).astype(np.int64), H - 1)
+            row = H - 1 - iy
+            out = tuple(planes[c][row, ix] if c is not None else zero for c in chans)
+        else:
+            x = fu * self.c(W) - self.c(0.5)
+            y = fv * self.c(H) - self.c(0.5)
+            x0, y0 = np.floor(x), np.floor(y)
+            tx, ty = x - x0, y - y0
+            ix0 = x0.astype(np.int64) % W
+            ix1 = (ix0 + 1) % W
+            if clamp_v:
+                iy0 = np.clip(y0.astype(np.int64), 0, H - 1)
+                iy1 = np.clip(y0.astype(np.int64) + 1, 0, H - 1)
+            else:
+                iy0 = y0.astype(np.int64) % H
+                iy1 = (iy0 + 1) % H
+            r0, r1 = H - 1 - iy0, H - 1 - iy1
+            out = []
+            for c in chans:
+                if c is None:
+                    out.append(zero)
+                    continue
+                p = planes[c]
+                a = p[r0, ix0] * (one - tx) + p[r0, ix1] * tx
+                b = p[r1, ix0] * (one - tx) + p[r1, ix1] * tx
+                out.append(a * (one - ty) + b * ty)
+            out = tuple(out)
+        nan = self.c(np.nan)
+        return tuple(np.where(ok, o, nan) for o in out)
+
+    # -- fragments ----------------------------------------------------------
+    def fragment(self, fid: int, frag: Fragment, vals: dict):
+        t = type(frag)
+        if isinstance(frag, Color):
+            return self.cvec(frag.rgb)
+        rule = RULES[frag.TYPE]
+        if not rule.surface_dependent and rule.constant is not None:
+            # the folder's own functions, with numpy arrays: one definition
+            out = rule.constant(self.xp, frag, vals)
+            return tuple(self.arr(c) if isinstance(c, float) else c for c in out)
+        return getattr(self, "_" + t.__name__.lower())(fid, frag, vals)
+
+    def _light(self, fid, frag: Light, vals):
+        zero, quarter = self.c(0.0), self.c(0.25)
+        f = self.falloff(frag)
+        n = self.pvec("normal")
+        kind = frag.type
+        direct = kind in (LightType.DIRECT, LightType.DIRECT_AND_AMBIENT,
+                          LightType.BACK_DIRECT, LightType.BACK_DIRECT_AND_AMBIENT)
+        ambient = kind in (LightType.AMBIENT, LightType.DIRECT_AND_AMBIENT,
+                           LightType.BACK_AMBIENT, LightType.BACK_DIRECT_AND_AMBIENT)
+        back = kind in (LightType.BACK_DIRECT, LightType.BACK_AMBIENT, LightType.BACK_DIRECT_AND_AMBIENT)
+        if back:
+            n = tuple(-c for c in n)
+        total = [zero, zero, zero]
+        if direct:
+            for col, L, att in self.lights():
+                cosine = _dot(n, L)
+                # (1-f) flat normal + f hemisphere of random normals, whose mean of
+                # max(0, n.L) is (1 + N.L) / 4
+                d = (self.c(1.0) - f) * np.maximum(cosine, zero) + f * (self.c(1.0) + cosine) * quarter
+                w = d * att
+                total = [total[i] + col[i] * w for i in range(3)]
+        if ambient:
+            amb = self.irradiance(n, f)
+            total = [total[i] + amb[i] for i in range(3)]
+        return tuple(total)
+
+    def _reflection(self, fid, frag: Reflection, vals):
+        n, e = self.pvec("normal"), self.pvec("eye")
+        f = self.falloff(frag)
+        two = self.c(2.0)
+        ne = _dot(n, e)
+        r = tuple(two * ne * n[i] - e[i] for i in range(3))
+        return self._rough(self.env(r), self.irradiance(n, f), f)
+
+    def _rough(self, sharp, diffuse, f):
+        one = self.c(1.0)
+        if f == 0:
+            return sharp
+        return tuple((one - f) * sharp[i] + f * diffuse[i] for i in range(3))
+
+    def _transparency(self, fid, frag: Transparency, vals):
+        n, e = self.pvec("normal"), self.pvec("eye")
+        f = self.falloff(frag)
+        one = self.c(1.0)
+        ior = frag.refraction_index
+        eta = self.c(1.0 / ior if (ior == ior and 0.0 < ior < math.inf) else 1.0)
+        cosi = _dot(n, e)
+        k = one - eta * eta * (one - cosi * cosi)
+        root = np.sqrt(np.maximum(k, self.c(0.0)))
+        t = tuple(-eta * e[i] + (eta * cosi - root) * n[i] for i in range(3))
+        refl = tuple(self.c(2.0) * cosi * n[i] - e[i] for i in range(3))
+        d = tuple(np.where(k < 0, refl[i], t[i]) for i in range(3))   # total internal reflection
+        back = tuple(-c for c in n)
+        return self._rough(self.env(d), self.irradiance(back, f), f)
+
+    def _volume(self, fid, frag: Volume, vals):
+        zero, one = self.c(0.0), self.c(1.0)
+        n = self.pvec("normal")
+        wrap = [self.c(c if c == c and c > 0 else 0.0) for c in (frag.col_r, frag.col_g, frag.col_b)]
+        total = [zero, zero, zero]
+        for col, L, att in self.lights():
+            cosine = _dot(n, L)
+            for i in range(3):
+                w = np.maximum((cosine + wrap[i]) / (one + wrap[i]), zero)
+                total[i] = total[i] + col[i] * w * att
+        return tuple(total)
+
+    def _view(self, fid, frag: View, vals):
+        return self.pvec("view")
+
+    def _geometry(self, fid, frag: Geometry, vals):
+        return tuple(self.layer(name, i) for i, name in enumerate((frag.layer_r, frag.layer_g, frag.layer_b)))
+
+    def _texture(self, fid, frag: Texture, vals):
+        if frag.bitmap not in self.ctx.bitmaps:
+            raise MatcError([diag("E700", f"the material reads bitmap node {frag.bitmap}, which the bake "
+                                          f"context lacks; bind an image with --bitmap {frag.bitmap}=FILE",
+                                  frag.span)])
+        img = _image(self.ctx, frag.bitmap)
+        chans = []
+        for layer in (frag.layer_r, frag.layer_g, frag.layer_b):
+            if not layer:
+                chans.append(None)
+                continue
+            c = img.channel(layer)
+            if c is None:
+                raise MatcError([diag("E700", f"bitmap node {frag.bitmap} ({img.path}) has no layer '{layer}'",
+                                      frag.span)])
+            chans.append(c)
+        m = vals.get(frag.mapping, self.cvec((0.0, 0.0, 0.0))) if frag.mapping is not None \
+            else self.cvec((0.0, 0.0, 0.0))
+        return self.sample(img, chans, m[0], m[1], bool(frag.filtered))
+
+    def _noise(self, fid, frag: Noise, vals):
+        m = vals.get(frag.mapping) if frag.mapping is not None else None
+        if m is None:
+            m = self.cvec((0.0, 0.0, 0.0))
+        n = noise_mod.noise_value(int(frag.type), m[0], m[1], m[2], self.dt)
+        return (n, n, n)
+
+    def _animation(self, fid, frag: Animation, vals):
+        return self.cvec(self.ctx.animation(frag.label))
+
+    def _alternative(self, fid, frag: Alternative, vals):
+        r = chosen_path(frag, fid, self.ctx)
+        return vals[r] if r is not None else self.cvec((0.0, 0.0, 0.0))
+
+    def _output(self, fid, frag, vals):  # pragma: no cover - outputs are never linked to
+        raise MatcError([diag("E211", "a link to an output fragment", frag.span)])
+
+
+def evaluate(material: Material, output: str = "color", side: str = "front", *, points: Mapping,
+             context: Optional[BakeContext] = None, dtype=np.float32) -> np.ndarray:
+    """The value of ``material``'s ``output`` on ``side`` at every point: an
+    (N, 3) array of ``dtype``.  Raises MatcError (E700 missing layer/bitmap,
+    E701 no such output or side, E703 unreadable image)."""
+    context = context or BakeContext()
+    dt = np.dtype(dtype)
+    if dt not in (np.dtype(np.float32), np.dtype(np.float64)):
+        raise MatcError([diag("E901", f"precision must be float32 or float64, not {dt}")])
+    n = len(np.atleast_1d(points["u"]))
+    root = output_root(material, output, side)
+    order = needed(material, root, context)
+    users: dict[int, int] = {}
+    frags = material.fragments
+    for fid in order:
+        for r in reads(frags[fid], fid, context):
+            users[r] = users.get(r, 0) + 1
+    ev = _Evaluator(material, points, context, dt)
+    vals: dict[int, tuple] = {}
+    with np.errstate(all="ignore"):
+        for fid in order:
+            frag = frags[fid]
+            vals[fid] = ev.fragment(fid, frag, vals)
+            for r in reads(frag, fid, context):     # free what nobody reads any more
+                users[r] -= 1
+                if users[r] == 0 and r != root:
+                    del vals[r]
+        out = np.empty((n, 3), dtype=dt)
+        for i, c in enumerate(vals[root]):
+            out[:, i] = c
+    return out
+
+
+# --------------------------------------------------------------------------- bake plane
+
+
+def sample_offsets(samples: int) -> np.ndarray:
+    """Sub-pixel offsets of a k x k stratified grid (samples = k*k), in [0, 1)."""
+    k = math.isqrt(samples)
+    if k * k != samples or samples < 1:
+        raise MatcError([diag("E901", f"--samples must be a square (1, 4, 9, 16, ...), not {samples}")])
+    return (np.arange(k, dtype=np.float64) + 0.5) / k
+
+
+def plane_points(width: int, height: int, *, context: Optional[BakeContext] = None, samples: int = 1,
+                 rows: Optional[tuple[int, int]] = None, side: str = "front", dtype=np.float32) -> dict:
+    """The points of the bake plane for pixel rows ``rows`` = (first, end) of a
+    ``width`` x ``height`` bake, ``samples`` per pixel.  Points are ordered by
+    row, column, then sample, so ``evaluate(...).reshape(rows, width, samples,
+    3).mean(axis=2)`` is the box-filtered band.  On the back side the normal
+    and the viewer are flipped (the plane seen from behind); u and v are not
+    mirrored: a bake is always in texture space."""
+    context = context or BakeContext()
+    dt = np.dtype(dtype)
+    y0, y1 = rows if rows is not None else (0, height)
+    off = sample_offsets(samples)
+    k = len(off)
+    xs = (np.arange(width, dtype=np.float64)[:, None] + off[None, :]) / width      # (W, k)
+    ys = (np.arange(y0, y1, dtype=np.float64)[:, None] + off[None, :]) / height    # (R, k)
+    nr = y1 - y0
+    u = np.broadcast_to(xs[None, :, None, :], (nr, width, k, k)).reshape(-1).astype(dt)
+    v = np.broadcast_to(1.0 - ys[:, None, :, None], (nr, width, k, k)).reshape(-1).astype(dt)
+    normal = normalize(context.normal, "normal")
+    eye = normalize(context.view, "view direction")
+    if side == "back":
+        normal = tuple(-c for c in normal)
+        eye = tuple(-c for c in eye)
+    ex, ey, ez = eye_frame(eye, context.up)
+    view = tuple(sum(normal[i] * axis[i] for i in range(3)) for axis in (ex, ey, ez))
+    zero = dt.type(0.0)
+    return {"u": u, "v": v, "position": (u, v, zero),
+            "normal": tuple(dt.type(c) for c in normal), "eye": tuple(dt.type(c) for c in eye),
+            "view": tuple(dt.type(c) for c in view)}

@@ -1,0 +1,173 @@
+"""Perlin (gradient) noise and point (cell) noise over numpy arrays.
+
+Both are functions of a 3-D point, periodic with period PERIOD on every axis,
+and written with plain numpy arithmetic in the dtype of their input, so the
+float32 path is exactly what a float32 GLSL shader computes from the same
+constants (all of them are module-level below, for the GLSL writer to reuse).
+
+Soundness at huge coordinates: each coordinate is first wrapped into
+[0, PERIOD) with ``fmod``, which is exact in every precision (the remainder of
+two floats is always representable), so the lattice index ``floor(x)`` is a
+small integer and ``x - floor(x)`` a true fraction even at 1e7, 1e30 or the
+largest float.  A naive ``int(floor(x))`` overflows there, and float32
+``x - floor(x)`` is 0 above 2**24.  No float64 is used in the float32 path.
+
+Results:
+
+* ``perlin(x, y, z)``: Ken Perlin's improved noise (2002): his permutation,
+  his 16 gradients (12 cube edges, 4 repeated), quintic fade 6t^5-15t^4+10t^3,
+  trilinear blend of the 8 corner dot products; then clamped to [-1, 1]
+  (the unclamped value stays within about +-1.04, so the clamp is what
+  *guarantees* the documented range).  0 at every lattice point.
+* ``point(x, y, z)``: one feature point per unit cell, jittered inside it by
+  three permutation look-ups; the result is the value (in [0, 1]) of the
+  nearest feature point among the 27 cells around the point's own cell
+  (ties: the first in z, y, x order from -1 to +1).
+* ``noise_value(kind, x, y, z)``: the four fragment types.  ZERO_TO_ONE of
+  Perlin is ``0.5 * s + 0.5``, which stays in [0, 1] in every precision
+  because s is in [-1, 1] and both operations are exact at the ends; point
+  MINUS_ONE_TO_ONE is ``2 * p - 1``, exact for the same reason.
+* NaN or an infinity in any coordinate gives NaN: there is no lattice cell
+  there.  Every finite input gives a value in the type's range.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+#: Every axis repeats after this many lattice cells (the permutation's length).
+PERIOD = 256
+
+#: Ken Perlin's reference permutation of 0..255 (improved noise, 2002).
+PERM = (
+    151, 160, 137, 91, 90, 15, 131, 13, 201, 95, 96, 53, 194, 233, 7, 225, 140, 36, 103, 30, 69, 142,
+    8, 99, 37, 240, 21, 10, 23, 190, 6, 148, 247, 120, 234, 75, 0, 26, 197, 62, 94, 252, 219, 203, 117,
+    35, 11, 32, 57, 177, 33, 88, 237, 149, 56, 87, 174, 20, 125, 136, 171, 168, 68, 175, 74, 165, 71,
+    134, 139, 48, 27, 166, 77, 146, 158, 231, 83, 111, 229, 122, 60, 211, 133, 230, 220, 105, 92, 41,
+    55, 46, 245, 40, 244, 102, 143, 54, 65, 25, 63, 161, 1, 216, 80, 73, 209, 76, 132, 187, 208, 89,
+    18, 169, 200, 196, 135, 130, 116, 188, 159, 86, 164, 100, 109, 198, 173, 186, 3, 64, 52, 217, 226,
+    250, 124, 123, 5, 202, 38, 147, 118, 126, 255, 82, 85, 212, 207, 206, 59, 227, 47, 16, 58, 17, 182,
+    189, 28, 42, 223, 183, 170, 213, 119, 248, 152, 2, 44, 154, 163, 70, 221, 153, 101, 155, 167, 43,
+    172, 9, 129, 22, 39, 253, 19, 98, 108, 110, 79, 113, 224, 232, 178, 185, 112, 104, 218, 246, 97,
+    228, 251, 34, 242, 193, 238, 210, 144, 12, 191, 179, 162, 241, 81, 51, 145, 235, 249, 14, 239, 107,
+    49, 192, 214, 31, 181, 199, 106, 157, 184, 84, 204, 176, 115, 121, 50, 45, 127, 4, 150, 254, 138,
+    236, 205, 93, 222, 114, 67, 29, 24, 72, 243, 141, 128, 195, 78, 66, 215, 61, 156, 180,
+)
+assert sorted(PERM) == list(range(PERIOD))
+
+#: Improved noise's gradient for ``hash & 15`` (Perlin's ``grad`` as a table).
+GRADIENTS = (
+    (1, 1, 0), (-1, 1, 0), (1, -1, 0), (-1, -1, 0),
+    (1, 0, 1), (-1, 0, 1), (1, 0, -1), (-1, 0, -1),
+    (0, 1, 1), (0, -1, 1), (0, 1, -1), (0, -1, -1),
+    (1, 1, 0), (0, -1, 1), (-1, 1, 0), (0, -1, -1),
+)
+
+#: Point noise: a cell's hash h gives its jitter (PERM[(h + s) & 255] / 256 for
+#: s in POINT_JITTER_SALT, x y z) and its value PERM[(h + POINT_VALUE_SALT) & 255] / 255.
+POINT_JITTER_SALT = (1, 2, 3)
+POINT_VALUE_SALT = 4
+POINT_JITTER_SCALE = 1.0 / 256.0
+POINT_VALUE_SCALE = 1.0 / 255.0
+
+_PERM = np.array(PERM, dtype=np.int64)
+_GRAD = np.array(GRADIENTS, dtype=np.int64)
+
+
+def wrap(x: np.ndarray) -> np.ndarray:
+    """``x`` mod PERIOD in [0, PERIOD), exactly, in ``x``'s dtype (finite x)."""
+    p = x.dtype.type(PERIOD)
+    r = np.fmod(x, p)
+    r = np.where(r < 0, r + p, r)
+    # r + PERIOD can round up to PERIOD for a tiny negative r: that is cell 0.
+    return np.where(r >= p, x.dtype.type(0), r)
+
+
+def hash3(i, j, k):
+    """Perlin's lattice hash of integer cells (arrays of ints in 0..255, any shape)."""
+    return _PERM[(_PERM[(_PERM[i & 255] + j) & 255] + k) & 255]
+
+
+def _lattice(c):
+    """(cell index as int, fraction in [0, 1)) of wrapped coordinates."""
+    f = np.floor(c)
+    return f.astype(np.int64), c - f
+
+
+def _fade(t):
+    return t * t * t * (t * (t * 6 - 15) + 10)
+
+
+def _lerp(t, a, b):
+    return a + t * (b - a)
+
+
+def _prepare(x, y, z, dtype):
+    x, y, z = (np.asarray(c, dtype=dtype) for c in (x, y, z))
+    x, y, z = np.broadcast_arrays(x, y, z)
+    finite = np.isfinite(x) & np.isfinite(y) & np.isfinite(z)
+    zero = dtype.type(0)
+    x, y, z = (wrap(np.where(finite, c, zero)) for c in (x, y, z))
+    return x, y, z, finite
+
+
+def perlin(x, y, z, dtype=np.float64) -> np.ndarray:
+    """Improved Perlin noise in [-1, 1] (NaN where a coordinate is not finite)."""
+    dtype = np.dtype(dtype)
+    with np.errstate(all="ignore"):
+        x, y, z, finite = _prepare(x, y, z, dtype)
+        (xi, xf), (yi, yf), (zi, zf) = _lattice(x), _lattice(y), _lattice(z)
+        u, v, w = _fade(xf), _fade(yf), _fade(zf)
+        one = dtype.type(1)
+
+        def corner(di, dj, dk):
+            g = _GRAD[hash3(xi + di, yi + dj, zi + dk) & 15].astype(dtype)
+            px, py, pz = xf - dtype.type(di), yf - dtype.type(dj), zf - dtype.type(dk)
+            return g[..., 0] * px + g[..., 1] * py + g[..., 2] * pz
+
+        x0 = _lerp(u, corner(0, 0, 0), corner(1, 0, 0))
+        x1 = _lerp(u, corner(0, 1, 0), corner(1, 1, 0))
+        x2 = _lerp(u, corner(0, 0, 1), corner(1, 0, 1))
+        x3 = _lerp(u, corner(0, 1, 1), corner(1, 1, 1))
+        n = _lerp(w, _lerp(v, x0, x1), _lerp(v, x2, x3))
+        n = np.clip(n, -one, one)
+        return np.where(finite, n, dtype.type(np.nan))
+
+
+def point(x, y, z, dtype=np.float64) -> np.ndarray:
+    """Cell noise in [0, 1]: the value of the nearest jittered feature point."""
+    dtype = np.dtype(dtype)
+    with np.errstate(all="ignore"):
+        x, y, z, finite = _prepare(x, y, z, dtype)
+        (xi, xf), (yi, yf), (zi, zf) = _lattice(x), _lattice(y), _lattice(z)
+        js = dtype.type(POINT_JITTER_SCALE)
+        best = np.full(x.shape, np.inf, dtype=dtype)
+        value = np.zeros(x.shape, dtype=dtype)
+        for dk in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                for di in (-1, 0, 1):
+                    h = hash3(xi + di, yi + dj, zi + dk)
+                    sx, sy, sz = POINT_JITTER_SALT
+                    dx = (dtype.type(di) + _PERM[(h + sx) & 255].astype(dtype) * js) - xf
+                    dy = (dtype.type(dj) + _PERM[(h + sy) & 255].astype(dtype) * js) - yf
+                    dz = (dtype.type(dk) + _PERM[(h + sz) & 255].astype(dtype) * js) - zf
+                    d = dx * dx + dy * dy + dz * dz
+                    closer = d < best
+                    best = np.where(closer, d, best)
+                    cell = _PERM[(h + POINT_VALUE_SALT) & 255].astype(dtype) * dtype.type(POINT_VALUE_SCALE)
+                    value = np.where(closer, cell, value)
+        value = np.clip(value, dtype.type(0), dtype.type(1))
+        return np.where(finite, value, dtype.type(np.nan))
+
+
+def noise_value(kind: int, x, y, z, dtype=np.float64) -> np.ndarray:
+    """The noise fragment's value (one channel; the fragment emits it as grey)
+    for a NoiseType ``kind``: 0 Perlin [0,1], 1 Perlin [-1,1], 2 point [0,1],
+    3 point [-1,1]."""
+    dtype = np.dtype(dtype)
+    half, one, two = dtype.type(0.5), dtype.type(1), dtype.type(2)
+    with np.errstate(all="ignore"):
+        if kind in (0, 1):
+            s = perlin(x, y, z, dtype)
+            return s * half + half if kind == 0 else s
+        p = point(x, y, z, dtype)
+        return p if kind == 2 else p * two - one
