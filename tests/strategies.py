@@ -20,9 +20,9 @@ import math
 
 from hypothesis import strategies as st
 
-from matc.ir import (ENUMS, FRAGMENT_CLASSES, IDENTITY16, NAME_MAX_BYTES, NO_NODE, OUTPUT_LABELS,
-                     RAMP_MAX_POINTS, FragmentType, Material, Output, Program, RampPoint,
-                     wire_fields, BOOL, ENUM, MATRIX16, NAME, NODE, RAMP_POINTS, REAL, REF)
+from matc.ir import (BOOL, ENUM, FRAGMENT_CLASSES, IDENTITY16, MATRIX16, NAME, NAME_MAX_BYTES,
+                     NO_NODE, NODE, OUTPUT_LABELS, RAMP_MAX_POINTS, RAMP_POINTS, REAL, REF,
+                     FragmentType, Material, Program, RampPoint, wire_fields)
 
 SPECIAL_FLOATS = (
     0.0, -0.0, math.nan, -math.nan, math.inf, -math.inf,
@@ -122,4 +122,4 @@ def programs(draw, max_materials: int = 3, max_fragments: int = 8, **kw) -> Prog
 
 
 __all__ = ["extreme_floats", "wire_names", "fragments", "materials", "programs",
-           "SPECIAL_FLOATS", "ENUMS"]
+           "SPECIAL_FLOATS"]

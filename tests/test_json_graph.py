@@ -15,13 +15,13 @@ from matc.backends import json_graph
 from matc.backends.json_graph import from_json, schema, schema_text, to_json
 from matc.backends.wire import EncodeError, encode_program, wire_ids
 from matc.backends.wire_decode import decode_stream
-from matc.ir import (Alternative, Blender, BlendType, Color, Light, Material, NO_NODE, Noise,
+from matc.ir import (Alternative, Blender, Color, Light, Material, NO_NODE, Noise,
                      Output, Program, Span, Texture, View, fragment_key, remap_refs)
 from strategies import materials, programs
 from test_wire import golden_programs
 
 GOLDEN = Path(__file__).parent / "golden" / "json"
-SCHEMA_FILE = Path(json_graph.__file__).resolve().parent.parent / "data" / "matc-graph.schema.json"
+SCHEMA_FILE = json_graph.SCHEMA_PATH
 VALIDATOR = jsonschema.Draft202012Validator(schema())
 UPDATE = os.environ.get("MATC_UPDATE_GOLDEN") == "1"
 

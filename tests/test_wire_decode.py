@@ -15,8 +15,7 @@ from hypothesis import strategies as st
 from matc.backends.wire import encode_material, encode_program, wire_ids
 from matc.backends.wire_decode import DecodeResult, decode_stream
 from matc.diagnostics import Severity
-from matc.ir import (Animation, Blender, BlendType, Color, Light, Material, Noise, Output, Program,
-                     Ramp, RampChannel, RampPoint, RampType, Span, View, fragment_key, remap_refs)
+from matc.ir import Color, Material, Output, Span, View, fragment_key, remap_refs
 from strategies import materials, programs
 from test_wire import golden_programs
 
