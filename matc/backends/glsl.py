@@ -67,17 +67,19 @@ def float32_bits(x: float) -> int:
     return struct.unpack("<I", struct.pack("<f", x))[0]
 
 
-def _nearest_float32_exact(d: Fraction) -> bool:
-    """Whether the decimal ``d`` lies strictly inside its float32 rounding interval,
-    i.e. every correct parser (strtof, or strtod then a cast) gives the same float."""
-    f = to_float32(float(d))
-    bits = float32_bits(f)
-    lo = struct.unpack("<f", struct.pack("<I", bits - 1))[0] if bits & 0x7FFFFFFF else -f
-    hi = struct.unpack("<f", struct.pack("<I", bits + 1))[0]
-    if f < 0:
-        lo, hi = hi, lo
-    ff = Fraction(f)
-    return (Fraction(lo) + ff) / 2 < d < (Fraction(hi) + ff) / 2
+def _f32(bits: int) -> Fraction:
+    return Fraction(struct.unpack("<f", struct.pack("<I", bits))[0])
+
+
+def _nearest_float32_exact(d: Fraction, f: float) -> bool:
+    """Whether the decimal ``d`` lies strictly inside the rounding interval of the
+    finite, non-zero float32 ``f``, so that every correct parser (strtof, or
+    strtod and then a cast) reads ``d`` as ``f``."""
+    bits = float32_bits(abs(f))
+    mag, d = Fraction(abs(f)), abs(d)
+    below = _f32(bits - 1)
+    above = _f32(bits + 1) if bits < 0x7F7FFFFF else mag + (mag - below)   # FLT_MAX: same spacing
+    return (below + mag) / 2 < d < (above + mag) / 2 and (d > 0) == (f != 0)
 
 
 def float_literal(x: float) -> str:
@@ -94,7 +96,7 @@ def float_literal(x: float) -> str:
         return "0.0"
     for p in range(1, 10):
         s = f"{f:.{p}g}"
-        if to_float32(float(s)) == f and _nearest_float32_exact(Fraction(s)):
+        if to_float32(float(s)) == f and _nearest_float32_exact(Fraction(s), f):
             break
     else:  # pragma: no cover - 9 significant digits always round-trip a float32
         s = f"{f:.9g}"
@@ -426,7 +428,8 @@ def _functions(program: Program, alternative: str, keep=None):
 def _surface_members(needs: Needs) -> list[tuple[str, str, str]]:
     members = list(SURFACE_MEMBERS)
     for layer in needs.layers:
-        members.append((layer_field(layer), "float", f"geometry layer {layer!r}"))
+        members.append((layer_field(layer), "vec3",
+                        f"geometry layer {layer!r} (XYZ as is; a scalar layer in all three)"))
     return members
 
 
@@ -464,7 +467,8 @@ def _chosen_sides(program: Program, form: str, material, output, side) -> list[s
 
 def emit_glsl(program: Program, *, version: str = "450", form: str = "functions",
               material: Optional[str] = None, output: str = "color", side: str = "front",
-              alternative: str = "a", source_name: Optional[str] = None) -> GlslResult:
+              alternative: str = "a", source_name: Optional[str] = None,
+              context=None) -> GlslResult:
     """GLSL for ``program``.  ``form``: ``functions`` (every output side of every
     material), ``fragment`` (a complete fragment shader drawing ``material``'s
     ``output``, front and back faces chosen by gl_FrontFacing) or ``compute`` (a
@@ -493,7 +497,7 @@ def emit_glsl(program: Program, *, version: str = "450", form: str = "functions"
         program = Program(tuple(m for m in program.materials if m.name == target), program.source)
     functions, needs = _functions(program, alternative, keep)
     return _assemble(program, version, form, functions, needs, target, output, side,
-                     alternative, source_name)
+                     alternative, source_name, context)
 
 
 # --------------------------------------------------------------------------- assembly
@@ -574,8 +578,70 @@ void main()
     return src, info
 
 
+def _layer_expr(source, layer: str) -> str:
+    """GLSL for a bake-context layer source (context.POINT_LAYERS or constants)."""
+    if isinstance(source, tuple):
+        return vec3_literal(source * 3 if len(source) == 1 else source)
+    return {"u": "vec3(u)", "v": "vec3(v)", "x": "vec3(s.position.x)", "y": "vec3(s.position.y)",
+            "z": "vec3(s.position.z)", "position": "s.position", "normal": "s.normal"}[source]
+
+
+def _compute_main(members, functions, needs, context):
+    """Compute shader baking one side into an image over the bake plane of
+    matc.context (pixel (x, y) of W x H: u = (x + 0.5)/W, v = 1 - (y + 0.5)/H,
+    position (u, v, 0)); normal and view are uniforms, layers come from the
+    context's layer sources."""
+    (sf, _), = functions
+    layers = getattr(context, "layers", None)
+    if layers is None:
+        from ..context import DEFAULT_LAYERS as layers
+    sets = []
+    for layer in needs.layers:
+        src = layers.get(layer)
+        if src is None:
+            raise MatcError([diag("E700", f"the material reads geometry layer {layer!r}, which the bake "
+                                          f"context does not provide; give it with --layer {layer}=SOURCE")])
+        sets.append(f"    s.{layer_field(layer)} = {_layer_expr(src, layer)};")
+    normal = getattr(context, "normal", (0.0, 0.0, 1.0))
+    view = getattr(context, "view", (0.0, 0.0, 1.0))
+    lx, ly = LOCAL_SIZE
+    src = f"""layout(local_size_x = {lx}, local_size_y = {ly}) in;
+layout(rgba32f, binding = 0) uniform writeonly image2D {_IMAGE};
+uniform vec3 matc_bake_normal = {vec3_literal(normal)};
+uniform vec3 matc_bake_view = {vec3_literal(view)};
+
+// The bake plane of matc.context: row 0 of the image is the top (v near 1).
+MatcSurface matc_bake_surface(ivec2 p, ivec2 size)
+{{
+    MATC_PRECISE float u = (float(p.x) + 0.5) / float(size.x);
+    MATC_PRECISE float v = 1.0 - (float(p.y) + 0.5) / float(size.y);
+    MatcSurface s;
+    s.position = vec3(u, v, 0.0);
+    s.normal = matc_bake_normal;
+    s.view = matc_bake_view;
+{chr(10).join(sets)}
+    return s;
+}}
+
+void main()
+{{
+    ivec2 p = ivec2(gl_GlobalInvocationID.xy);
+    ivec2 size = imageSize({_IMAGE});
+    if (p.x >= size.x || p.y >= size.y)
+        return;
+    imageStore({_IMAGE}, p, vec4({sf.name}(matc_bake_surface(p, size)), 1.0));
+}}
+"""
+    info = {"local_size": [lx, ly, 1], "image": {"name": _IMAGE, "format": "rgba32f", "binding": 0,
+                                                  "row0": "top"},
+            "uniforms": [{"name": "matc_bake_normal", "type": "vec3", "default": list(normal)},
+                         {"name": "matc_bake_view", "type": "vec3", "default": list(view)}],
+            "function": sf.name}
+    return src, info
+
+
 def _assemble(program, version, form, functions, needs, target, output, side, alternative,
-              source_name) -> GlslResult:
+              source_name, context=None) -> GlslResult:
     from .. import __version__
     members = _surface_members(needs)
     parts = []
@@ -616,7 +682,8 @@ def _assemble(program, version, form, functions, needs, target, output, side, al
         parts.append(src)
         interface["points"] = info
     elif form == "compute":
-        src, info = _compute_main(members, [(sf, c) for sf, c in functions if sf.side == side], needs)
+        src, info = _compute_main(members, [(sf, c) for sf, c in functions if sf.side == side], needs,
+                                  context)
         parts.append(src)
         interface["compute"] = info
     return GlslResult("\n".join(parts), interface)

@@ -1,0 +1,50 @@
+"""Shared by the GLSL tests: running glslangValidator, and a GL context or a
+clean skip."""
+from __future__ import annotations
+
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import pytest
+
+GLSLANG = shutil.which("glslangValidator")
+
+#: the suffix glslangValidator reads the stage from, for each form
+STAGE = {"fragment": "frag", "compute": "comp", "points": "comp"}
+
+
+def functions_harness(source: str, version: str, function_names) -> str:
+    """A minimal fragment shader around the ``functions`` form, calling each
+    function (glslang checks only what a complete shader contains)."""
+    calls = " + ".join(f"{n}(s)" for n in function_names) or "vec3(0.0)"
+    return (f"#version {version} core\n{source}\nout vec4 harness_color;\n"
+            f"void main()\n{{\n    MatcSurface s;\n    s.position = vec3(0.0);\n"
+            f"    harness_color = vec4({calls}, 1.0);\n}}\n")
+
+
+def glslang(source: str, stage: str) -> tuple[int, str]:
+    """(exit status, messages) of glslangValidator on ``source`` as ``stage``
+    (frag/comp), OpenGL GLSL semantics (the code is shipped as GLSL source
+    for OpenGL drivers, not as SPIR-V)."""
+    if GLSLANG is None:
+        pytest.skip("glslangValidator is not installed (Debian: glslang-tools)")
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / f"shader.{stage}"
+        p.write_text(source)
+        r = subprocess.run([GLSLANG, "-S", stage, str(p)], capture_output=True, text=True)
+    return r.returncode, r.stdout + r.stderr
+
+
+def assert_glslang_ok(source: str, stage: str):
+    rc, msg = glslang(source, stage)
+    assert rc == 0, msg + "\n" + "\n".join(f"{i + 1:4} {l}" for i, l in enumerate(source.splitlines()))
+    assert "WARNING" not in msg, msg
+
+
+def require_gl():
+    from matc.gl_engine import gl_available
+    ok, why = gl_available()
+    if not ok:
+        pytest.skip(why)
