@@ -1,0 +1,633 @@
+"""Fragment graphs -> idiomatic matc source that compiles back to the same graph.
+
+"The same graph" means equal up to renumbering (``same_graph``), fragment for
+fragment and link for link, *without* optimisation: every construct written
+here lowers 1:1 to the fragments it came from (see matc/frontend/lower.py):
+
+* a fragment used once is written inline where it is used; one used several
+  times, never, or on a cycle gets a binding (an unused binding keeps a dead
+  fragment, so the graph keeps it too);
+* colours are literals: ``0.5`` for a grey, ``#rrggbb`` where each channel is
+  exactly k/255, ``rgb(r, g, b)`` otherwise; numbers are written with
+  ``repr`` (which round-trips every double), ``nan``/``inf``/``-0.0`` as such;
+  ``-inf`` as a fragment must be ``rgb(-inf, -inf, -inf)``, because the
+  expression ``-inf`` lowers to ``inf * -1``;
+* blenders are operators; ``x * -1`` (with its ``-1`` used only there) is
+  ``-x``, except where x is a number literal (``-0.5`` is one colour, not a
+  blender); fades are ``mix(b, a, t)``, GLSL's reading of the same fragment;
+* ``max(min(x, hi), lo)`` with the inner clamp used once is ``clamp(x, lo, hi)``.
+
+Graphs the language cannot write (a required link missing, a link to an
+output, a blender other than fade with a control, a label that is not a name,
+a string with a line break) are written as close as possible, each with a
+W620 diagnostic; the result then compiles to a (slightly) different graph.
+"""
+from __future__ import annotations
+
+import math
+import re
+import struct
+from dataclasses import dataclass, field
+from typing import Iterable, Optional, Sequence
+
+from . import ir
+from .diagnostics import Diagnostic, diag
+from .frontend.builtins import BUILTINS, CANONICAL_WORDS, CONSTANT_NAMES, ENUM_WORDS
+
+MAX_INLINE_DEPTH = 6      # deeper expressions get an intermediate binding, for readability
+
+_KEYWORDS = {"material", "output", "fn", "import"}
+_RESERVED = (_KEYWORDS | set(BUILTINS) | set(CONSTANT_NAMES) | {"true", "false", "none"}
+             | {w for ws in ENUM_WORDS.values() for w in ws})
+_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+
+# --------------------------------------------------------------------------- literals
+
+
+def _bits(x: float) -> int:
+    return struct.unpack("<q", struct.pack("<d", x))[0]
+
+
+def same_float(a: float, b: float) -> bool:
+    return (a != a and b != b) or _bits(a) == _bits(b)
+
+
+def number_text(v: float) -> str:
+    """A constant number as source: exact for every double."""
+    if v != v:
+        return "nan"
+    if math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    if v == 0.0 and math.copysign(1.0, v) < 0:
+        return "-0.0"
+    return repr(float(v))
+
+
+def _hex_channel(v: float) -> Optional[int]:
+    if not (0.0 <= v <= 1.0) or math.copysign(1.0, v) < 0:
+        return None
+    k = round(v * 255)
+    return k if same_float(k / 255.0, v) else None
+
+
+def color_text(rgb: Sequence[float], as_fragment: bool) -> str:
+    """A colour as source.  ``as_fragment``: where it becomes a colour fragment
+    (there ``-inf`` must not be written as an expression)."""
+    r, g, b = rgb
+    if same_float(r, g) and same_float(g, b):
+        if not (as_fragment and r == -math.inf):
+            return number_text(r)
+    if not (same_float(r, g) and same_float(g, b)):
+        ks = [_hex_channel(c) for c in rgb]
+        if all(k is not None for k in ks):
+            return "#" + "".join(f"{k:02x}" for k in ks)
+    return f"rgb({number_text(r)}, {number_text(g)}, {number_text(b)})"
+
+
+def string_text(s: str) -> str:
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def ident(name: str, fallback: str = "m") -> str:
+    """``name`` made into a language name (ASCII letters, digits, underscores)."""
+    out = re.sub(r"[^A-Za-z0-9_]", "_", name)
+    if not out or out[0].isdigit():
+        out = f"{fallback}_{out}" if out else fallback
+    if out in _KEYWORDS:
+        out += "_"
+    return out
+
+
+# --------------------------------------------------------------------------- graph comparison
+
+
+def _signature(f: ir.Fragment) -> tuple:
+    """fragment_key without the links (which are compared structurally)."""
+    masked = {n: None for n in ir.ref_fields(f)}
+    import dataclasses
+    return ir.fragment_key(dataclasses.replace(f, **masked)) if masked else ir.fragment_key(f)
+
+
+def same_graph(a: ir.Material, b: ir.Material) -> bool:
+    """Whether two materials hold the same fragments linked the same way, up to
+    renumbering: an isomorphism that keeps every fragment's fields (floats by
+    bit pattern, as fragment_key) and every link, field by field.  Links that
+    name no fragment of their graph count as one kind of "dangling" value."""
+    fa, fb = dict(a.fragments), dict(b.fragments)
+    if len(fa) != len(fb):
+        return False
+    nodes = [("a", i) for i in fa] + [("b", i) for i in fb]
+    frag = {("a", i): f for i, f in fa.items()} | {("b", i): f for i, f in fb.items()}
+    graph = {"a": fa, "b": fb}
+
+    def targets(n):
+        g, _ = n
+        out = []
+        for name in ir.ref_fields(frag[n]):
+            r = getattr(frag[n], name)
+            out.append(None if r is None else ((g, r) if r in graph[g] else "dangling"))
+        return out
+
+    tgt = {n: targets(n) for n in nodes}
+    intern: dict = {}
+    color = {n: intern.setdefault(("s", _signature(frag[n])), len(intern)) for n in nodes}
+    for _ in range(len(nodes)):
+        new = {}
+        for n in nodes:
+            sig = (color[n], tuple(t if t is None or t == "dangling" else color[t] for t in tgt[n]))
+            new[n] = intern.setdefault(sig, len(intern))
+        if len(set(new.values())) == len(set(color.values())):
+            color = new
+            break
+        color = new
+    count: dict = {}
+    for n in nodes:
+        k = (n[0], color[n])
+        count[k] = count.get(k, 0) + 1
+    if any(count.get(("b", c), 0) != v for (g, c), v in count.items() if g == "a"):
+        return False
+    users: dict = {n: [] for n in nodes}
+    for n in nodes:
+        for k, t in enumerate(tgt[n]):
+            if t is not None and t != "dangling":
+                users[t].append((n, k))
+    by_color: dict = {}
+    for n in nodes:
+        if n[0] == "b":
+            by_color.setdefault(color[n], []).append(n)
+    order = [n for n in nodes if n[0] == "a"]
+    mapping: dict = {}
+    used: set = set()
+
+    def consistent(x, y) -> bool:
+        for tx, ty in zip(tgt[x], tgt[y]):
+            if (tx is None) != (ty is None) or (tx == "dangling") != (ty == "dangling"):
+                return False
+            if tx is not None and tx != "dangling" and tx in mapping and mapping[tx] != ty:
+                return False
+            if tx == x and ty != y:
+                return False
+        for (u, k) in users[x]:
+            if u in mapping and tgt[mapping[u]][k] != y:
+                return False
+        return True
+
+    # Iterative backtracking: one candidate iterator per assigned node.
+    stack: list = []
+    i = 0
+    while i < len(order):
+        x = order[i]
+        if len(stack) <= i:
+            stack.append(iter(by_color.get(color[x], [])))
+        for y in stack[i]:
+            if y not in used and consistent(x, y):
+                mapping[x] = y
+                used.add(y)
+                i += 1
+                break
+        else:
+            stack.pop()
+            i -= 1
+            if i < 0:
+                return False
+            prev = order[i]
+            used.discard(mapping.pop(prev))
+    return True
+
+
+# --------------------------------------------------------------------------- decompiling
+
+_HINTS = {
+    ir.FragmentType.COLOR: "col", ir.FragmentType.LIGHT: "lit", ir.FragmentType.REFLECTION: "refl",
+    ir.FragmentType.TRANSPARENCY: "behind", ir.FragmentType.VOLUME: "air", ir.FragmentType.VIEW: "eye",
+    ir.FragmentType.GEOMETRY: "geo", ir.FragmentType.TEXTURE: "tex", ir.FragmentType.NOISE: "grain",
+    ir.FragmentType.CLAMP: "clamped", ir.FragmentType.MATRIX: "xform", ir.FragmentType.RAMP: "curve",
+    ir.FragmentType.ANIMATION: "anim", ir.FragmentType.ALTERNATIVE: "choice",
+}
+_BLEND_HINTS = {ir.BlendType.FADE: "blend", ir.BlendType.ADD: "total", ir.BlendType.SUBTRACT: "diff",
+                ir.BlendType.MULTIPLY: "prod", ir.BlendType.DIVIDE: "ratio"}
+_OPS = {ir.BlendType.ADD: ("+", 1), ir.BlendType.SUBTRACT: ("-", 1),
+        ir.BlendType.MULTIPLY: ("*", 2), ir.BlendType.DIVIDE: ("/", 2)}
+_ATOM, _UNARY = 4, 3
+_LABEL_OK = _IDENT
+
+
+def _hint(f: ir.Fragment) -> str:
+    if isinstance(f, ir.Blender):
+        return _BLEND_HINTS.get(f.type, "blend")
+    if isinstance(f, ir.Geometry):
+        if (f.layer_r, f.layer_g) == ("map_u", "map_v"):
+            return "uv"
+        if f.layer_r == "vertex":
+            return "pos"
+    if isinstance(f, ir.Color) and same_float(f.red, f.green) and same_float(f.green, f.blue):
+        return "gray"
+    return _HINTS.get(f.TYPE, "frag")
+
+
+def _is_grey(f, value: float) -> bool:
+    return isinstance(f, ir.Color) and all(same_float(c, value) for c in f.rgb)
+
+
+@dataclass
+class _Mat:
+    m: ir.Material
+    diags: list
+    frags: dict = field(default_factory=dict)
+    uses: dict = field(default_factory=dict)
+    bound: set = field(default_factory=set)
+    names: dict = field(default_factory=dict)
+    consumed: set = field(default_factory=set)
+    links: dict = field(default_factory=dict)   # (id, field) -> id or None, after fixes
+    zero_links: set = field(default_factory=set)   # (id, field) written as 0
+
+
+class _Decompiler:
+    def __init__(self, m: ir.Material, diags: list):
+        self.m = m
+        self.diags = diags
+        self.frags = dict(m.fragments)
+        self.links: dict = {}
+        self.zero: set = set()
+
+    def note(self, fid, text):
+        f = self.frags.get(fid)
+        self.diags.append(diag("W620", f"material '{self.m.name}', fragment {fid} "
+                                       f"({f.TYPE.name.lower() if f else '?'}): {text}",
+                               getattr(f, "span", None) or self.m.span))
+
+    # ------------------------------------------------------------------ analysis
+    def fix_links(self):
+        """Decide every link as written: the target id, None, or 'zero' (written
+        as 0, black, which is what a missing link reads as)."""
+        for i, f in self.frags.items():
+            required = _required(f)
+            for name in ir.ref_fields(f):
+                r = getattr(f, name)
+                key = (i, name)
+                if r is not None and r not in self.frags:
+                    self.note(i, f"its {name} names fragment {r}, which does not exist; written as no link")
+                    r = None
+                if r is not None and isinstance(self.frags[r], ir.Output):
+                    self.note(i, f"its {name} links to an output, which the language cannot write "
+                                 "(outputs are roots); written as 0")
+                    self.zero.add(key)
+                    r = None
+                if (isinstance(f, ir.Blender) and f.type != ir.BlendType.FADE and name == "control"
+                        and r is not None):
+                    self.note(i, f"a {f.type.name.lower()} blender with a control link, which "
+                                 f"{f.type.name.lower()} ignores and the language cannot write; the control "
+                                 "is kept as a binding of its own")
+                    r = None
+                if r is None and name in required and key not in self.zero:
+                    self.note(i, f"it has no {name} link, which the language cannot leave out; "
+                                 "written as 0 (black, what a missing link reads as)")
+                    self.zero.add(key)
+                self.links[key] = r
+
+    def link(self, i, name):
+        return self.links[(i, name)]
+
+    def analyse(self):
+        self.fix_links()
+        uses = {i: 0 for i in self.frags}
+        for (i, name), r in self.links.items():
+            if r is not None:
+                uses[r] += 1
+        self.uses = uses
+        cyclic = _cyclic(self.frags, self.links)
+        self.bound = {i for i, f in self.frags.items()
+                      if not isinstance(f, ir.Output) and (uses[i] != 1 or i in cyclic)}
+        # Patterns that fold a used-once child into the parent's notation.
+        self.consumed: set = set()
+        self.neg: set = set()
+        self.clamp3: set = set()
+        for i, f in self.frags.items():
+            if isinstance(f, ir.Blender) and f.type == ir.BlendType.MULTIPLY:
+                a, b = self.link(i, "data_a"), self.link(i, "data_b")
+                if (a is not None and b is not None and b not in self.bound and _is_grey(self.frags[b], -1.0)
+                        and not _is_number(self.frags[a], a in self.bound)):
+                    self.neg.add(i)
+                    self.consumed.add(b)
+            if isinstance(f, ir.Clamp) and not f.min:
+                d = self.link(i, "data")
+                if d is not None and d not in self.bound and isinstance(self.frags[d], ir.Clamp) \
+                        and self.frags[d].min and self.link(d, "data") is not None:
+                    self.clamp3.add(i)
+                    self.consumed.add(d)
+        self.limit_depth()
+        self.name_bindings()
+
+    def children(self, i):
+        """The fragments written inside fragment i's expression."""
+        out = []
+        for name in ir.ref_fields(self.frags[i]):
+            r = self.link(i, name)
+            if r is None:
+                continue
+            if r in self.consumed:
+                out.extend(c for c in self.children(r))
+            elif r not in self.bound:
+                out.append(r)
+        return out
+
+    def limit_depth(self):
+        """Bind subexpressions that would nest deeper than MAX_INLINE_DEPTH."""
+        height: dict = {}
+        for i in _topo(self.frags, self.links):
+            if i in self.consumed:
+                continue
+            h = 1 + max((height.get(c, 1) for c in self.children(i)), default=0)
+            if h > MAX_INLINE_DEPTH and not isinstance(self.frags[i], ir.Output):
+                self.bound.add(i)
+                h = 1
+            height[i] = h
+            if i in self.bound:
+                height[i] = 1
+
+    def name_bindings(self):
+        taken = set(_RESERVED)
+        self.names = {}
+        for i in self.frags:
+            if i not in self.bound:
+                continue
+            f = self.frags[i]
+            base = f.name if f.name and _IDENT.match(f.name) and f.name not in _RESERVED else _hint(f)
+            name, k = base, 1
+            while name in taken:
+                k += 1
+                name = f"{base}_{k}"
+            taken.add(name)
+            self.names[i] = name
+
+    # ------------------------------------------------------------------ writing
+    def write(self, header: Sequence[str] = ()) -> str:
+        self.analyse()
+        out = [f"# {h}" if h else "#" for h in header]
+        out.append(f"material {ident(self.m.name)} {{")
+        order = [i for i in _topo(self.frags, self.links) if i in self.bound]
+        for i in order:
+            out.append(f"    {self.names[i]} = {self.expr(i)[0]}")
+        for i, f in self.frags.items():
+            if isinstance(f, ir.Output):
+                out.append("    " + self.output(i, f))
+        out.append("}")
+        return "\n".join(out) + "\n"
+
+    def ref(self, i, name, level=0) -> str:
+        key = (i, name)
+        if key in self.zero:
+            return "0"
+        r = self.links[key]
+        if r in self.bound:
+            return self.names[r]
+        text, lv = self.expr(r)
+        return f"({text})" if lv < level else text
+
+    def output(self, i, f: ir.Output) -> str:
+        label = f.label
+        if not _LABEL_OK.match(label):
+            label = ident(label, "out") if label else "unlabelled"
+            self.note(i, f"output label {f.label!r} is not a name in the language; written as {label}")
+        args = [f"{n}: {self.ref(i, n)}" for n in ("front", "back")
+                if self.link(i, n) is not None or (i, n) in self.zero]
+        return f"output {label}({', '.join(args)})"
+
+    def string(self, i, s: str) -> str:
+        if "\n" in s or "\r" in s:
+            t = s.replace("\r\n", " ").replace("\n", " ").replace("\r", " ")
+            self.note(i, f"the string {s!r} holds a line break, which a string literal cannot; written as {t!r}")
+            s = t
+        return string_text(s)
+
+    def expr(self, i) -> tuple[str, int]:
+        """Fragment i written as an expression: (text, precedence level)."""
+        f = self.frags[i]
+        T = ir.FragmentType
+        t = f.TYPE
+        if t == T.COLOR:
+            text = color_text(f.rgb, as_fragment=True)
+            return text, (_UNARY if text.startswith("-") else _ATOM)
+        if t == T.BLENDER:
+            return self.blender(i, f)
+        if t == T.LIGHT:
+            args = []
+            if f.type != ir.LightType.DIRECT_AND_AMBIENT:
+                args.append(CANONICAL_WORDS["light"][f.type])
+            if not same_float(f.normal_falloff, 0.0):
+                args.append(f"normal_falloff: {number_text(f.normal_falloff)}")
+            if f.brdf != ir.NO_NODE:
+                args.append(f"brdf: {f.brdf}")
+            for n in ("brdf_r", "brdf_g", "brdf_b"):
+                if getattr(f, n):
+                    args.append(f"{n}: {self.string(i, getattr(f, n))}")
+            return _call("light", args), _ATOM
+        if t == T.REFLECTION:
+            return _call("reflection", [] if same_float(f.normal_falloff, 0.0)
+                         else [number_text(f.normal_falloff)]), _ATOM
+        if t == T.TRANSPARENCY:
+            args = []
+            if not same_float(f.normal_falloff, 0.0):
+                args.append(f"normal_falloff: {number_text(f.normal_falloff)}")
+            if not same_float(f.refraction_index, 1.0):
+                args.append(f"refraction_index: {number_text(f.refraction_index)}")
+            return _call("transparency", args), _ATOM
+        if t == T.VOLUME:
+            args = []
+            if not same_float(f.diffusion, 0.0):
+                args.append(f"diffusion: {number_text(f.diffusion)}")
+            col = (f.col_r, f.col_g, f.col_b)
+            if not all(same_float(c, 0.0) for c in col):
+                args.append(f"color: {color_text(col, False)}")
+            return _call("volume", args), _ATOM
+        if t == T.VIEW:
+            return "view()", _ATOM
+        if t == T.GEOMETRY:
+            layers = [f.layer_r, f.layer_g, f.layer_b]
+            while layers and layers[-1] == "":
+                layers.pop()
+            return _call("geometry", [self.string(i, s) for s in layers]), _ATOM
+        if t == T.TEXTURE:
+            args = ["none" if f.bitmap == ir.NO_NODE else str(f.bitmap), self.ref(i, "mapping")]
+            for n in ("layer_r", "layer_g", "layer_b"):
+                if getattr(f, n) != "color_" + n[-1]:
+                    args.append(f"{n}: {self.string(i, getattr(f, n))}")
+            if not f.filtered:
+                args.append("filtered: false")
+            return _call("texture", args), _ATOM
+        if t == T.NOISE:
+            return _call("noise", [CANONICAL_WORDS["noise"][f.type], self.ref(i, "mapping")]), _ATOM
+        if t == T.CLAMP:
+            if i in self.clamp3:
+                inner = self.frags[self.link(i, "data")]
+                return _call("clamp", [self.ref(self.link(i, "data"), "data"), color_text(f.limit, False),
+                                       color_text(inner.limit, False)]), _ATOM
+            return _call("min" if f.min else "max", [self.ref(i, "data"), color_text(f.limit, False)]), _ATOM
+        if t == T.MATRIX:
+            nums = ", ".join(number_text(x) for x in f.matrix)
+            return _call("matrix", [self.ref(i, "data"), f"[{nums}]"]), _ATOM
+        if t == T.RAMP:
+            args = [self.ref(i, "mapping")]
+            if f.channel != ir.RampChannel.RED or f.type != ir.RampType.LINEAR:
+                args.append(CANONICAL_WORDS["ramp_channel"][f.channel])
+            if f.type != ir.RampType.LINEAR:
+                args.append(CANONICAL_WORDS["ramp_type"][f.type])
+            pts = " ".join(f"{number_text(p.pos)}: {color_text(p.rgb, False)}" for p in f.points)
+            return _call("ramp", args) + (f" {{ {pts} }}" if pts else " {}"), _ATOM
+        if t == T.ANIMATION:
+            return _call("animation", [self.string(i, f.label)]), _ATOM
+        if t == T.ALTERNATIVE:
+            return _call("alternative", [self.ref(i, "alt_a"), self.ref(i, "alt_b")]), _ATOM
+        raise AssertionError(t)   # outputs are written by output()
+
+    def blender(self, i, f: ir.Blender) -> tuple[str, int]:
+        if f.type == ir.BlendType.FADE:
+            return _call("mix", [self.ref(i, "data_b"), self.ref(i, "data_a"), self.ref(i, "control")]), _ATOM
+        if i in self.neg:
+            text = self.ref(i, "data_a", _UNARY)
+            if text.startswith("-"):
+                text = f"({text})"
+            return "-" + text, _UNARY
+        op, lv = _OPS[f.type]
+        return f"{self.ref(i, 'data_a', lv)} {op} {self.ref(i, 'data_b', lv + 1)}", lv
+
+
+def _call(name: str, args: list) -> str:
+    return f"{name}({', '.join(args)})"
+
+
+def _is_number(f, bound: bool) -> bool:
+    """Whether fragment f, written inline, is a number literal (so that ``-f``
+    would lower to one colour instead of a blender)."""
+    if bound or not isinstance(f, ir.Color):
+        return False
+    return not color_text(f.rgb, True).startswith(("rgb", "#", "nan", "inf"))
+
+
+def _required(f) -> tuple:
+    if isinstance(f, ir.Blender):
+        return ("data_a", "data_b", "control") if f.type == ir.BlendType.FADE else ("data_a", "data_b")
+    if isinstance(f, ir.Alternative):
+        return ("alt_a", "alt_b")
+    return tuple(n for n in ("data", "mapping") if hasattr(f, n))
+
+
+def _topo(frags: dict, links: dict) -> list:
+    """Fragment ids, dependencies first, otherwise in the graph's order (cycles
+    are broken where first met)."""
+    deps: dict = {i: [] for i in frags}
+    for (i, _), r in links.items():
+        if r is not None:
+            deps[i].append(r)
+    order, state = [], {}
+    for root in frags:
+        if root in state:
+            continue
+        stack = [(root, iter(deps[root]))]
+        state[root] = 1
+        while stack:
+            node, it = stack[-1]
+            for d in it:
+                if d not in state:
+                    state[d] = 1
+                    stack.append((d, iter(deps[d])))
+                    break
+            else:
+                stack.pop()
+                state[node] = 2
+                order.append(node)
+    return order
+
+
+def _cyclic(frags: dict, links: dict) -> set:
+    """Ids on a cycle (Tarjan's algorithm, iteratively)."""
+    deps: dict = {i: [] for i in frags}
+    for (i, _), r in links.items():
+        if r is not None:
+            deps[i].append(r)
+    index, low, on, st, out = {}, {}, set(), [], set()
+    counter = 0
+    for root in frags:
+        if root in index:
+            continue
+        work = [(root, 0)]
+        while work:
+            v, k = work.pop()
+            if k == 0:
+                index[v] = low[v] = counter
+                counter += 1
+                st.append(v)
+                on.add(v)
+            if k < len(deps[v]):
+                work.append((v, k + 1))
+                w = deps[v][k]
+                if w not in index:
+                    work.append((w, 0))
+                elif w in on:
+                    low[v] = min(low[v], index[w])
+                continue
+            for w in deps[v]:
+                if w in on:
+                    low[v] = min(low[v], low[w])
+            if low[v] == index[v]:
+                comp = []
+                while True:
+                    w = st.pop()
+                    on.discard(w)
+                    comp.append(w)
+                    if w == v:
+                        break
+                if len(comp) > 1 or v in deps[v]:
+                    out.update(comp)
+    return out
+
+
+# --------------------------------------------------------------------------- the public functions
+
+
+def decompile_material(m: ir.Material, header: Sequence[str] = ()) -> tuple[str, list[Diagnostic]]:
+    """One material as source (header lines become comments above it)."""
+    diags: list[Diagnostic] = []
+    text = _Decompiler(m, diags).write(header)
+    return text, diags
+
+
+@dataclass
+class Decompiled:
+    text: str
+    diagnostics: list
+
+
+def decompile(materials: Iterable[ir.Material], *, title: Optional[str] = None,
+              headers: Optional[dict] = None) -> Decompiled:
+    """Materials as one source file in the canonical layout (matc.format).
+    ``headers``: material index -> comment lines written above it.  Material
+    names are made into language names, unique within the file."""
+    from .format import format_source
+    diags: list[Diagnostic] = []
+    parts = []
+    if title:
+        parts.append("".join(f"# {t}\n" if t else "#\n" for t in title.split("\n")))
+    seen: set = set()
+    for k, m in enumerate(materials):
+        name = ident(m.name)
+        base, n = name, 1
+        while name in seen:
+            n += 1
+            name = f"{base}_{n}"
+        seen.add(name)
+        import dataclasses
+        m2 = dataclasses.replace(m, name=name)
+        head = list((headers or {}).get(k, ()))
+        text, d = decompile_material(m2, head)
+        diags += [_rename(x, name, m.name) for x in d]
+        parts.append(text)
+    src = "\n".join(parts)
+    return Decompiled(format_source(src, "<decompiled>"), diags)
+
+
+def _rename(d: Diagnostic, new: str, old: str) -> Diagnostic:
+    if new == old:
+        return d
+    import dataclasses
+    return dataclasses.replace(d, message=d.message.replace(f"material '{new}'", f"material '{old}'", 1))
