@@ -403,3 +403,22 @@ def test_format_commands_shape():
 def test_command_comments_name_fields():
     cmds = material_commands(Material("m", {1: View(), 2: Output("color", 1)}), 5)
     assert cmds[1].comment == "#2 output label='color' front=#1 back=none"
+
+
+def test_color_for_node_5_fragment_0_by_hand():
+    # The example, byte by byte from wire-format.md: command 68, node id
+    # u32, frag id u16 = 0, type u8 = 0 (color), then three real64 in the
+    # reference order (low 32-bit word first, each word big-endian).
+    from matc.backends.wire import fragment_create
+    got = fragment_create(5, 0, Color(1.0, 0.5, 0.25))
+    assert got == bytes([0x44, 0, 0, 0, 5, 0, 0, 0,
+                         0, 0, 0, 0, 0x3F, 0xF0, 0, 0,
+                         0, 0, 0, 0, 0x3F, 0xE0, 0, 0,
+                         0, 0, 0, 0, 0x3F, 0xD0, 0, 0])
+
+
+def test_fragment_create_links_are_wire_ids():
+    from matc.backends.wire import fragment_create
+    from matc.ir import Blender, BlendType
+    got = fragment_create(1, 3, Blender(BlendType.ADD, 0, 1, None))
+    assert got == h("44 00000001 0003 09 | 01 | 0000 | 0001 | ffff")

@@ -346,6 +346,19 @@ def _field_text(wf, v, ids: dict[int, int]) -> str:
     raise AssertionError(k)  # pragma: no cover
 
 
+def fragment_create(node_id: int, frag_id: int, frag: Fragment, ids: Optional[dict] = None, *,
+                    real64_order: str = "reference") -> bytes:
+    """One m_fragment_create command with an explicit fragment id (0 included, as a
+    server hands out).  ``ids`` maps the fragment's links to wire ids (default:
+    links are already wire ids)."""
+    if ids is None:
+        ids = {r: r for r in refs(frag)}
+    parts = [_U8.pack(CMD_FRAGMENT_CREATE), _U32.pack(node_id), _U16.pack(frag_id), _U8.pack(int(frag.TYPE))]
+    for wf in wire_fields(frag):
+        parts.extend(_field_parts(wf, getattr(frag, wf.name), ids, real64_order))
+    return b"".join(parts)
+
+
 def material_commands(material: Material, node_id: int, *, create_node: bool = False,
                       owner: int = 0, real64_order: str = "reference") -> list[Command]:
     """The commands that create ``material`` as node ``node_id``, one per entry."""
