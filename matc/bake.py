@@ -1,0 +1,304 @@
+"""Baking: a material's output over the bake plane, to arrays or image files.
+
+The plane is evaluated in bands of whole pixel rows, each small enough
+(about BAND_POINTS surface points) that memory stays bounded whatever the
+size: a band is evaluated, box-filtered over its samples and written out as
+scanlines before the next one starts, so a 16384 x 16384 bake never holds the
+image.  Files are written through ``matc.atomic``: an interrupted or failed
+bake leaves no partial file (and any earlier file stays as it was).
+
+Engines: ``ENGINES`` maps a name to a function
+
+    engine(material, settings, context, rows) -> np.ndarray (rows, width, 3)
+
+that returns the box-filtered colour of pixel rows ``rows = (first, end)``.
+"numpy" is :func:`numpy_engine`.  Another engine registers itself by adding
+to ENGINES from its own module, which :func:`get_engine` imports on demand as
+``matc.engine_<name>`` (so ``--engine gl`` loads ``matc/engine_gl.py``).
+
+Outputs: colour bakes have channels R, G, B; a displacement bake is one
+channel Y holding ``(R + G + B) / 3`` (the published text's distance,
+computed as ((R + G) + B) / 3 in the bake's precision).  EXR files are half or
+float, zip-compressed (lossless), with metadata ``matc:source_sha256``,
+``matc:material``, ``matc:version`` and ``matc:settings`` (JSON).  PNG files
+are 8-bit: colour through the sRGB transfer function, displacement linear,
+both clipped to [0, 1], NaN written as 0.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable, Iterator, Optional
+
+import numpy as np
+
+from . import __version__
+from .atomic import atomic_path
+from .context import BakeContext
+from .diagnostics import MatcError, diag
+from .evaluate import evaluate, plane_points, sample_offsets
+from .ir import Material
+
+#: Surface points evaluated at once (a band is this many points, at least one row).
+BAND_POINTS = 1 << 20
+
+FORMATS = ("half", "float")
+PRECISIONS = {"float32": np.float32, "float64": np.float64}
+
+
+@dataclass(frozen=True)
+class BakeSettings:
+    output: str = "color"
+    side: str = "front"
+    width: int = 1024
+    height: int = 1024
+    samples: int = 1
+    precision: str = "float32"
+    format: str = "half"            # EXR pixel type; PNG is always 8-bit
+    engine: str = "numpy"
+    shrink_constant: bool = False
+
+    @property
+    def dtype(self):
+        return PRECISIONS[self.precision]
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        return ("Y",) if self.output == "displacement" else ("R", "G", "B")
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class BakeResult:
+    path: Optional[str]
+    width: int                      # of what was written (1 when shrunk)
+    height: int
+    channels: tuple
+    constant: Optional[tuple]       # the value when every pixel is the same
+    seconds: float
+
+
+# --------------------------------------------------------------------------- engines
+
+
+def numpy_engine(material: Material, settings: BakeSettings, context: BakeContext,
+                 rows: tuple[int, int]) -> np.ndarray:
+    """The numpy evaluator over pixel rows ``rows``, box-filtered over the samples."""
+    pts = plane_points(settings.width, settings.height, context=context, samples=settings.samples,
+                       rows=rows, side=settings.side, dtype=settings.dtype)
+    vals = evaluate(material, settings.output, settings.side, points=pts, context=context,
+                    dtype=settings.dtype)
+    n = rows[1] - rows[0]
+    if settings.samples == 1:
+        return vals.reshape(n, settings.width, 3)
+    with np.errstate(all="ignore"):
+        return vals.reshape(n, settings.width, settings.samples, 3).mean(axis=2, dtype=settings.dtype)
+
+
+ENGINES: dict[str, Callable] = {"numpy": numpy_engine}
+
+
+def get_engine(name: str) -> Callable:
+    if name not in ENGINES:
+        import importlib
+        try:
+            importlib.import_module(f"matc.engine_{name}")
+        except ImportError:
+            pass
+    if name not in ENGINES:
+        raise MatcError([diag("E901", f"no bake engine '{name}' (this matc has: {', '.join(sorted(ENGINES))})")])
+    return ENGINES[name]
+
+
+# --------------------------------------------------------------------------- bands
+
+
+def check_settings(settings: BakeSettings) -> None:
+    """Usage errors in ``settings``, as MatcError(E901)."""
+    bad = []
+    if not (1 <= settings.width <= 1 << 20 and 1 <= settings.height <= 1 << 20):
+        bad.append(f"size {settings.width}x{settings.height}: each side must be 1 to {1 << 20}")
+    if settings.precision not in PRECISIONS:
+        bad.append(f"precision must be float32 or float64, not '{settings.precision}'")
+    if settings.format not in FORMATS:
+        bad.append(f"format must be half or float, not '{settings.format}'")
+    if settings.side not in ("front", "back"):
+        bad.append(f"side must be front or back, not '{settings.side}'")
+    if bad:
+        raise MatcError([diag("E901", m) for m in bad])
+    sample_offsets(settings.samples)
+
+
+def band_rows(settings: BakeSettings, band_points: int = BAND_POINTS) -> int:
+    return max(1, band_points // max(1, settings.width * settings.samples))
+
+
+def to_channels(rgb: np.ndarray, settings: BakeSettings) -> np.ndarray:
+    """(rows, W, 3) colour -> the file's channels (displacement: one height)."""
+    if settings.output != "displacement":
+        return rgb
+    with np.errstate(all="ignore"):
+        dt = rgb.dtype.type
+        return ((rgb[..., 0] + rgb[..., 1] + rgb[..., 2]) / dt(3.0))[..., None]
+
+
+def bake_bands(material: Material, settings: BakeSettings, context: Optional[BakeContext] = None, *,
+               band_points: int = BAND_POINTS) -> Iterator[tuple[int, int, np.ndarray]]:
+    """Yields (first row, end row, pixels (rows, width, channels)) top to bottom."""
+    context = context or BakeContext()
+    check_settings(settings)
+    engine = get_engine(settings.engine)
+    step = band_rows(settings, band_points)
+    for y0 in range(0, settings.height, step):
+        y1 = min(settings.height, y0 + step)
+        yield y0, y1, to_channels(engine(material, settings, context, (y0, y1)), settings)
+
+
+def bake_array(material: Material, settings: BakeSettings, context: Optional[BakeContext] = None,
+               *, band_points: int = BAND_POINTS) -> np.ndarray:
+    """The whole bake in memory: (height, width, channels) of the bake's dtype."""
+    out = np.empty((settings.height, settings.width, len(settings.channels)), dtype=settings.dtype)
+    for y0, y1, px in bake_bands(material, settings, context, band_points=band_points):
+        out[y0:y1] = px
+    return out
+
+
+class _Constancy:
+    """Tracks whether every pixel so far equals the first (NaN equals NaN)."""
+
+    def __init__(self):
+        self.first = None
+        self.constant = True
+
+    def add(self, px: np.ndarray):
+        if not self.constant:
+            return
+        if self.first is None:
+            self.first = px[0, 0].copy()
+        f = self.first
+        same = (px == f) | (np.isnan(px) & np.isnan(f))
+        self.constant = bool(same.all())
+
+    def value(self) -> Optional[tuple]:
+        return tuple(float(x) for x in self.first) if self.constant and self.first is not None else None
+
+
+# --------------------------------------------------------------------------- files
+
+
+def srgb_encode(x: np.ndarray) -> np.ndarray:
+    """Linear [0, 1] -> sRGB-encoded [0, 1] (IEC 61966-2-1); NaN -> 0."""
+    with np.errstate(all="ignore"):
+        x = np.nan_to_num(np.asarray(x, dtype=np.float64), nan=0.0)
+        x = np.clip(x, 0.0, 1.0)
+        return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
+
+
+def to_png_bytes(px: np.ndarray, settings: BakeSettings) -> np.ndarray:
+    with np.errstate(all="ignore"):
+        if settings.output == "displacement":
+            v = np.clip(np.nan_to_num(px.astype(np.float64), nan=0.0), 0.0, 1.0)
+        else:
+            v = srgb_encode(px)
+        return np.floor(v * 255.0 + 0.5).astype(np.uint8)
+
+
+def file_kind(path: str) -> str:
+    low = path.lower()
+    if low.endswith(".exr"):
+        return "exr"
+    if low.endswith(".png"):
+        return "png"
+    raise MatcError([diag("E901", f"cannot tell the image format of '{path}': the output must end in .exr or .png")])
+
+
+def metadata(material: Material, settings: BakeSettings, context: BakeContext,
+             source_sha256: Optional[str]) -> dict:
+    return {
+        "Software": f"matc {__version__}",
+        "matc:version": __version__,
+        "matc:material": material.name,
+        "matc:source_sha256": source_sha256 or "",
+        "matc:settings": json.dumps({**settings.to_json(), "context": context.to_json()}, sort_keys=True),
+    }
+
+
+def _spec(kind, settings, width, height, meta):
+    import OpenImageIO as oiio
+    if kind == "png":
+        fmt = oiio.UINT8
+    else:
+        fmt = oiio.HALF if settings.format == "half" else oiio.FLOAT
+    spec = oiio.ImageSpec(width, height, len(settings.channels), fmt)
+    spec.channelnames = settings.channels
+    if kind == "exr":
+        spec.attribute("compression", "zip")
+    else:
+        spec.attribute("oiio:ColorSpace", "sRGB" if settings.output != "displacement" else "linear")
+    for k, v in meta.items():
+        spec.attribute(k, v)
+    spec.attribute("DateTime", "")      # OpenImageIO would stamp the time: bakes are deterministic
+    return spec
+
+
+class _Writer:
+    def __init__(self, path, kind, settings, width, height, meta):
+        import OpenImageIO as oiio
+        self.kind, self.settings = kind, settings
+        self.out = oiio.ImageOutput.create(path)
+        if self.out is None or not self.out.open(path, _spec(kind, settings, width, height, meta)):
+            msg = (self.out.geterror() if self.out is not None else oiio.geterror()) or "unknown error"
+            raise MatcError([diag("E900", f"cannot write {path}: {msg.strip()}")])
+
+    def write(self, y0, y1, px):
+        data = to_png_bytes(px, self.settings) if self.kind == "png" else \
+            np.ascontiguousarray(px, dtype=np.float32)
+        if not self.out.write_scanlines(y0, y1, 0, data):
+            raise MatcError([diag("E900", f"cannot write scanlines: {self.out.geterror().strip()}")])
+
+    def close(self):
+        if not self.out.close():
+            raise MatcError([diag("E900", f"cannot finish the image: {self.out.geterror().strip()}")])
+
+
+def bake_to_file(material: Material, settings: BakeSettings, path: str, context: Optional[BakeContext] = None,
+                 *, source_sha256: Optional[str] = None, progress: Optional[Callable[[int, int], None]] = None,
+                 band_points: int = BAND_POINTS) -> BakeResult:
+    """Bake to ``path`` (.exr or .png), atomically.  ``progress(rows_done,
+    rows_total)`` is called after each band.  With ``settings.shrink_constant``
+    a bake whose pixels are all equal is written as 1 x 1."""
+    context = context or BakeContext()
+    check_settings(settings)
+    kind = file_kind(path)
+    t0 = time.perf_counter()
+    meta = metadata(material, settings, context, source_sha256)
+    const = _Constancy()
+    try:
+        with atomic_path(path) as tmp:
+            w = _Writer(tmp, kind, settings, settings.width, settings.height, meta)
+            try:
+                for y0, y1, px in bake_bands(material, settings, context, band_points=band_points):
+                    const.add(px)
+                    w.write(y0, y1, px)
+                    if progress is not None:
+                        progress(y1, settings.height)
+            except BaseException:
+                w.out.close()       # the file is discarded; its own errors do not matter
+                raise
+            w.close()
+            value = const.value()
+            width, height = settings.width, settings.height
+            if value is not None and settings.shrink_constant and (width, height) != (1, 1):
+                width = height = 1
+                w = _Writer(tmp, kind, settings, 1, 1, {**meta, "matc:shrunk_from":
+                                                        f"{settings.width}x{settings.height}"})
+                w.write(0, 1, np.asarray(value, dtype=settings.dtype).reshape(1, 1, -1))
+                w.close()
+    except OSError as e:
+        raise MatcError([diag("E900", f"cannot write {path}: {e.strerror or e}")])
+    return BakeResult(path, width, height, settings.channels, value, time.perf_counter() - t0)
