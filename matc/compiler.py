@@ -38,17 +38,41 @@ def _select(materials, names: Optional[Sequence[str]], where: str, diags: list):
     return out
 
 
-def _compile(paths, optimise, emit_ir, kind, materials_wanted) -> CompileResult:
+def _scene(scene, diags: list):
+    """A Scene from a Scene or a scene file path (errors into ``diags``)."""
+    if scene is None or not isinstance(scene, str):
+        return scene
+    from .diagnostics import MatcError
+    from .scene import load_scene
+    try:
+        return load_scene(scene)
+    except MatcError as e:
+        diags.extend(e.diagnostics)
+        return None
+
+
+def _apply_scene(m: Material, scene, diags: list) -> Material:
+    if scene is None:
+        return m
+    from .scene import apply_scene
+    m, sd = apply_scene(m, scene)
+    diags.extend(sd)
+    return m
+
+
+def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None) -> CompileResult:
     from .passes import run_pipeline
     from .irprint import format_material
 
     diags: list[Diagnostic] = []
+    scene = _scene(scene, diags)
     dumps: list = []
     out: list[Material] = []
     for p in paths:
         inp = read_input(p, kind)
         diags += inp.diagnostics
         for m in _select(inp.materials, materials_wanted, inp.path, diags):
+            m = _apply_scene(m, scene, diags)
             if emit_ir:
                 dumps.append((m.name, "input", format_material(m)))
 
@@ -65,20 +89,25 @@ def _compile(paths, optimise, emit_ir, kind, materials_wanted) -> CompileResult:
 
 
 def compile_paths(paths: Sequence[str], *, optimise: bool = True, emit_ir: bool = False,
-                  kind: Optional[str] = None, materials: Optional[Sequence[str]] = None) -> CompileResult:
-    """Read, check and optimise every material of ``paths`` ("-" is stdin)."""
-    return run_deep(_compile, list(paths), optimise, emit_ir, kind, materials)
+                  kind: Optional[str] = None, materials: Optional[Sequence[str]] = None,
+                  scene=None) -> CompileResult:
+    """Read, check and optimise every material of ``paths`` ("-" is stdin).
+    ``scene`` (a matc.scene.Scene or a scene file path) first prunes each
+    material to what that scene renders (matc.scene.apply_scene)."""
+    return run_deep(_compile, list(paths), optimise, emit_ir, kind, materials, scene)
 
 
-def _lint(paths, kind) -> list[Diagnostic]:
+def _lint(paths, kind, scene=None) -> list[Diagnostic]:
     from .passes import run_pipeline
     from .lint_rules import lint_material
 
     diags: list[Diagnostic] = []
+    scene = _scene(scene, diags)
     for p in paths:
         inp = read_input(p, kind)
         diags += inp.diagnostics
         for m in inp.materials:
+            m = _apply_scene(m, scene, diags)
             _, pd = run_pipeline(m, optimise=False)
             diags += pd
             # Suspicions about a graph that is already wrong are noise.
@@ -105,9 +134,10 @@ def _dedupe(diags):
     return out
 
 
-def lint_paths(paths: Sequence[str], *, kind: Optional[str] = None) -> list[Diagnostic]:
-    """Every diagnostic for ``paths``: errors, then what is legal but suspicious."""
-    return run_deep(_lint, list(paths), kind)
+def lint_paths(paths: Sequence[str], *, kind: Optional[str] = None, scene=None) -> list[Diagnostic]:
+    """Every diagnostic for ``paths``: errors, then what is legal but suspicious
+    (after ``scene``, as for compile_paths, when given)."""
+    return run_deep(_lint, list(paths), kind, scene)
 
 
 def emit(program: Program, target: str, *, node_id: int = 0, create_node: bool = False,

@@ -34,8 +34,9 @@ def show(diags: list[Diagnostic], color: str = "auto", min_level: Severity = Sev
 def trouble(diags: list[Diagnostic]) -> bool:
     """Whether matc could not do the job for a reason outside the inputs' text
     (exit status 2, not 1): an input that cannot be read at all (E112 without a
-    location: missing, a directory, no permission) or a usage problem (E901)."""
-    return any((d.code == "E112" and d.span is None) or d.code == "E901" for d in diags)
+    location: missing, a directory, no permission), a usage problem (E901) or
+    a scene file that cannot be used (E702)."""
+    return any((d.code == "E112" and d.span is None) or d.code in ("E901", "E702") for d in diags)
 
 
 def write_output(out: str | None, data: bytes, binary: bool = False) -> None:

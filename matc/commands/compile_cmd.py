@@ -50,17 +50,20 @@ def _targets():
 @click.option("-m", "--material", "materials", multiple=True, help="Compile only this material (repeatable).")
 @click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True,
               help="How to read the inputs; auto goes by file extension and content.")
+@click.option("--scene", type=click.Path(dir_okay=False),
+              help="A scene file (JSON, see matc-bake(1)): keep only the outputs, sides and alternative "
+                   "paths that scene renders, and check its layers and bitmaps.")
 @color_option
 def command(files, target, out, opt, emit_what, node_id, create_node, real64_order, materials,
             input_format, color, glsl_version="450", glsl_form="functions", glsl_output="color",
-            glsl_side="front", interface_out=None):
+            glsl_side="front", interface_out=None, scene=None):
     """Compile material FILEs ("-" reads standard input).
 
     Diagnostics go to standard error.  Exit status: 0 compiled, 1 the input has
     errors (nothing is written), 2 usage or I/O trouble.
     """
     res = compile_paths(files, optimise=opt > 0, emit_ir=emit_what == "ir",
-                        kind=input_kind(input_format), materials=materials)
+                        kind=input_kind(input_format), materials=materials, scene=scene)
     show(res.diagnostics, color)
     if emit_what == "ir":
         text = "".join(f";; {m} after {p}\n{t}\n" for m, p, t in res.ir_dumps)

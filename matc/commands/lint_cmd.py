@@ -23,14 +23,17 @@ FAIL_ON = {"error": Severity.ERROR, "warning": Severity.WARNING, "note": Severit
               help="Write the report here (atomically) instead of standard output.")
 @click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True,
               help="How to read the inputs; auto goes by file extension and content.")
+@click.option("--scene", type=click.Path(dir_okay=False),
+              help="A scene file (JSON, see matc-bake(1)): keep only the outputs, sides and alternative "
+                   "paths that scene renders, and check its layers and bitmaps.")
 @color_option
-def command(files, fmt, fail_on, out, input_format, color):
+def command(files, fmt, fail_on, out, input_format, color, scene=None):
     """Check material FILEs and report every finding, not just the first.
 
     Exit status: 0 clean, 1 findings at or above --fail-on, 2 usage or I/O
     trouble.
     """
-    diags = lint_paths(files, kind=input_kind(input_format))
+    diags = lint_paths(files, kind=input_kind(input_format), scene=scene)
     if fmt == "text":
         text = FORMATS["text"](diags, color=use_color(color, sys.stdout) if out in (None, "-") else False)
         counts = {s: sum(1 for d in diags if d.level == s) for s in Severity}
