@@ -1,0 +1,179 @@
+"""matc bake: a material's output baked to an EXR or PNG texture."""
+from __future__ import annotations
+
+import hashlib
+import sys
+
+import click
+
+from .common import INPUT_KINDS, color_option, input_kind, show, trouble
+
+
+def _size(text: str) -> tuple[int, int]:
+    w, x, h = text.lower().partition("x")
+    try:
+        width = int(w)
+        height = int(h) if x else width
+    except ValueError:
+        raise click.BadParameter(f"'{text}' is not W or WxH (e.g. 1024 or 2048x1024)", param_hint="--size")
+    return width, height
+
+
+class _Progress:
+    """A one-line bar on a terminal's stderr; nothing anywhere else."""
+
+    def __init__(self, enabled: bool, label: str):
+        self.enabled, self.label, self.last = enabled, label, -1
+
+    def __call__(self, done: int, total: int):
+        if not self.enabled:
+            return
+        pct = 100 * done // max(1, total)
+        if pct == self.last:
+            return
+        self.last = pct
+        n = pct * 30 // 100
+        sys.stderr.write(f"\r{self.label} [{'#' * n}{'.' * (30 - n)}] {pct:3d}%")
+        sys.stderr.flush()
+
+    def end(self):
+        if self.enabled and self.last >= 0:
+            sys.stderr.write("\r\033[K")
+            sys.stderr.flush()
+
+
+@click.command("bake")
+@click.argument("file", type=click.Path(allow_dash=True))
+@click.option("-o", "--out", "out", required=True, type=click.Path(dir_okay=False),
+              help="The texture to write: .exr (half/float, zip) or .png (8-bit).")
+@click.option("-m", "--material", help="Which material of FILE (needed when it has several).")
+@click.option("--output", "label", default="color", show_default=True,
+              help="Output label to bake: color, displacement (a one-channel height), or another label.")
+@click.option("--side", type=click.Choice(["front", "back"]), default="front", show_default=True)
+@click.option("--size", default="1024", show_default=True, help="W or WxH pixels.")
+@click.option("--samples", type=int, default=1, show_default=True,
+              help="Samples per pixel, a square (1, 4, 9, 16...): a stratified grid, box-filtered.")
+@click.option("--precision", type=click.Choice(["float32", "float64"]), default="float32", show_default=True,
+              help="float32: fast path; float64: the reference path.")
+@click.option("--format", "fmt", type=click.Choice(["half", "float"]), default="half", show_default=True,
+              help="EXR pixel type.")
+@click.option("--engine", default="numpy", show_default=True, help="Evaluator: numpy (others when installed).")
+@click.option("--scene", type=click.Path(dir_okay=False), help="A scene file (JSON): see matc-bake(1).")
+@click.option("--layer", "layers", multiple=True, metavar="NAME=SOURCE",
+              help="A geometry layer of the bake plane: SOURCE is u, v, x, y, z, position, normal, a number, "
+                   "r,g,b, or none (repeatable).")
+@click.option("--bitmap", "bitmaps", multiple=True, metavar="NODE=FILE",
+              help="The image a bitmap node reads (any format OpenImageIO reads; repeatable).")
+@click.option("--light", "lights", multiple=True, metavar="SPEC",
+              help="directional:X,Y,Z[:R,G,B], point:X,Y,Z[:R,G,B] or none; replaces the default light "
+                   "(repeatable).")
+@click.option("--environment", metavar="SPEC", help="uniform:R,G,B, sky:R,G,B:R,G,B (zenith:ground) or image:FILE.")
+@click.option("--normal", metavar="X,Y,Z", help="The plane's normal (default 0,0,1).")
+@click.option("--view", metavar="X,Y,Z", help="Direction from the plane to the viewer (default 0,0,1).")
+@click.option("--alternative", type=click.Choice(["a", "b"]), help="Which path every alternative takes (default a).")
+@click.option("--time", "time_", type=float, help="The value of animation fragments (default 0).")
+@click.option("--shrink-constant", is_flag=True, help="Write a bake whose pixels are all equal as 1x1.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no notes.")
+@click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True)
+@color_option
+def command(file, out, material, label, side, size, samples, precision, fmt, engine, scene, layers, bitmaps,
+            lights, environment, normal, view, alternative, time_, shrink_constant, quiet, input_format, color):
+    """Bake FILE's material to a texture: its OUTPUT on the bake plane (the unit
+    square, u right, v up, viewed head-on), lit by the bake context.
+
+    Exit status: 0 baked, 1 the material has errors or reads what the context
+    lacks, 2 usage or I/O trouble.  No partial file is ever left behind.
+    """
+    from ..compiler import compile_paths
+    from ..diagnostics import MatcError, Severity, has_errors
+
+    width, height = _size(size)
+    min_level = Severity.WARNING if quiet else Severity.NOTE
+    try:
+        from .. import context as ctxmod
+        from ..scene import load_scene
+        sc = load_scene(scene) if scene else None
+        res = compile_paths([file], kind=input_kind(input_format), materials=[material] if material else None,
+                            scene=sc)
+        show(res.diagnostics, color, min_level)
+        if res.program is None:
+            raise SystemExit(2 if trouble(res.diagnostics) else 1)
+        mats = res.program.materials
+        if not mats:
+            raise MatcError([diag_usage(f"{file} has no material to bake")])
+        if len(mats) > 1:
+            raise MatcError([diag_usage(f"{file} has {len(mats)} materials ({', '.join(m.name for m in mats)}); "
+                                        f"choose one with --material")])
+        mat = mats[0]
+        ctx = sc.context() if sc else ctxmod.BakeContext()
+        ch: dict = {}
+        if layers:
+            new = dict(ctx.layers)
+            for spec in layers:
+                name, src = ctxmod.parse_layer(spec)
+                if src is None:
+                    new.pop(name, None)
+                else:
+                    new[name] = src
+            ch["layers"] = new
+        if bitmaps:
+            ch["bitmaps"] = {**ctx.bitmaps, **dict(ctxmod.parse_bitmap(b) for b in bitmaps)}
+        if lights:
+            ch["lights"] = tuple(l for l in (ctxmod.parse_light(s) for s in lights) if l is not None)
+        if environment:
+            ch["environment"] = ctxmod.parse_environment(environment)
+        if normal:
+            ch["normal"] = ctxmod.normalize(ctxmod.parse_numbers(normal, 3, "--normal"), "normal")
+        if view:
+            ch["view"] = ctxmod.normalize(ctxmod.parse_numbers(view, 3, "--view"), "view direction")
+        if alternative:
+            ch["alternative"] = alternative
+            ch["alternatives"] = {}
+        if time_ is not None:
+            ch["time"] = time_
+        ctx = ctx.replace(**ch)
+
+        from ..bake import BakeSettings, bake_to_file, check_settings, file_kind
+        from ..evaluate import check_context
+        settings = BakeSettings(output=label, side=side, width=width, height=height, samples=samples,
+                                precision=precision, format=fmt, engine=engine, shrink_constant=shrink_constant)
+        check_settings(settings)
+        file_kind(out)
+        missing = check_context(mat, label, side, ctx)
+        if missing:
+            show(missing, color)
+            raise SystemExit(2 if any(d.code in ("E703", "E901") for d in missing) else 1)
+        digest = _sha256(file)
+        bar = _Progress(not quiet and sys.stderr.isatty(), f"baking {mat.name} {width}x{height}")
+        try:
+            result = bake_to_file(mat, settings, out, ctx, source_sha256=digest, progress=bar)
+        finally:
+            bar.end()
+        if result.constant is not None and not quiet:
+            vals = ", ".join(f"{v:.9g}" for v in result.constant)
+            what = "written as 1x1" if (result.width, result.height) == (1, 1) and (width, height) != (1, 1) \
+                else "--shrink-constant writes it as 1x1"
+            click.echo(f"matc bake: the bake is constant ({vals}); {what}", err=True)
+    except MatcError as e:
+        show(list(e.diagnostics), color)
+        ds = list(e.diagnostics)
+        raise SystemExit(1 if has_errors(ds) and not any(d.code in ("E900", "E901", "E702", "E703") for d in ds)
+                         else 2)
+
+
+def diag_usage(msg):
+    from ..diagnostics import diag
+    return diag("E901", msg)
+
+
+def _sha256(path: str):
+    if path == "-":
+        return None
+    h = hashlib.sha256()
+    try:
+        with open(path, "rb") as f:
+            for chunk in iter(lambda: f.read(1 << 20), b""):
+                h.update(chunk)
+    except OSError:
+        return None
+    return h.hexdigest()
