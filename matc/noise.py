@@ -69,8 +69,18 @@ POINT_VALUE_SALT = 4
 POINT_JITTER_SCALE = 1.0 / 256.0
 POINT_VALUE_SCALE = 1.0 / 255.0
 
-_PERM = np.array(PERM, dtype=np.int64)
-_GRAD = np.array(GRADIENTS, dtype=np.int64)
+_PERM = np.array(PERM, dtype=np.intp)
+_PERM2 = np.concatenate([_PERM, _PERM])       # P2[n] == PERM[n & 255]: saves the masks
+_GRAD_TABLES: dict = {}
+
+
+def _grad_tables(dtype):
+    """Per hash value 0..255, the x, y, z of GRADIENTS[h & 15], in ``dtype``."""
+    got = _GRAD_TABLES.get(dtype)
+    if got is None:
+        g = np.array([GRADIENTS[h & 15] for h in range(PERIOD)], dtype=dtype)
+        got = _GRAD_TABLES[dtype] = (g[:, 0].copy(), g[:, 1].copy(), g[:, 2].copy())
+    return got
 
 
 def wrap(x: np.ndarray) -> np.ndarray:
@@ -82,6 +92,21 @@ def wrap(x: np.ndarray) -> np.ndarray:
     return np.where(r >= p, x.dtype.type(0), r)
 
 
+_POINT_TABLES: dict = {}
+
+
+def _point_tables(dtype):
+    """Per cell hash h: the jitter x, y, z and the value, in ``dtype``."""
+    got = _POINT_TABLES.get(dtype)
+    if got is None:
+        h = np.arange(PERIOD)
+        jit = tuple(_PERM[(h + s) & 255].astype(dtype) * dtype.type(POINT_JITTER_SCALE)
+                    for s in POINT_JITTER_SALT)
+        val = _PERM[(h + POINT_VALUE_SALT) & 255].astype(dtype) * dtype.type(POINT_VALUE_SCALE)
+        got = _POINT_TABLES[dtype] = (*jit, val)
+    return got
+
+
 def hash3(i, j, k):
     """Perlin's lattice hash of integer cells (arrays of ints in 0..255, any shape)."""
     return _PERM[(_PERM[(_PERM[i & 255] + j) & 255] + k) & 255]
@@ -90,7 +115,7 @@ def hash3(i, j, k):
 def _lattice(c):
     """(cell index as int, fraction in [0, 1)) of wrapped coordinates."""
     f = np.floor(c)
-    return f.astype(np.int64), c - f
+    return f.astype(np.intp), c - f
 
 
 def _fade(t):
@@ -117,12 +142,21 @@ def perlin(x, y, z, dtype=np.float64) -> np.ndarray:
         x, y, z, finite = _prepare(x, y, z, dtype)
         (xi, xf), (yi, yf), (zi, zf) = _lattice(x), _lattice(y), _lattice(z)
         u, v, w = _fade(xf), _fade(yf), _fade(zf)
+        gx, gy, gz = _grad_tables(dtype)
         one = dtype.type(1)
+        P = _PERM2
+        # Perlin's hashing: corner (i+di, j+dj, k+dk) gets P[P[P[i+di]+j+dj]+k+dk],
+        # which is hash3 of that corner (P2 makes the & 255 masks unnecessary).
+        a = P[xi] + yi
+        b = P[xi + 1] + yi
+        rows = {(0, 0): P[a] + zi, (0, 1): P[a + 1] + zi, (1, 0): P[b] + zi, (1, 1): P[b + 1] + zi}
+        xs = (xf, xf - dtype.type(1))
+        ys = (yf, yf - dtype.type(1))
+        zs = (zf, zf - dtype.type(1))
 
         def corner(di, dj, dk):
-            g = _GRAD[hash3(xi + di, yi + dj, zi + dk) & 15].astype(dtype)
-            px, py, pz = xf - dtype.type(di), yf - dtype.type(dj), zf - dtype.type(dk)
-            return g[..., 0] * px + g[..., 1] * py + g[..., 2] * pz
+            h = P[rows[(di, dj)] + dk]
+            return gx[h] * xs[di] + gy[h] * ys[dj] + gz[h] * zs[dk]
 
         x0 = _lerp(u, corner(0, 0, 0), corner(1, 0, 0))
         x1 = _lerp(u, corner(0, 1, 0), corner(1, 1, 0))
@@ -139,22 +173,20 @@ def point(x, y, z, dtype=np.float64) -> np.ndarray:
     with np.errstate(all="ignore"):
         x, y, z, finite = _prepare(x, y, z, dtype)
         (xi, xf), (yi, yf), (zi, zf) = _lattice(x), _lattice(y), _lattice(z)
-        js = dtype.type(POINT_JITTER_SCALE)
+        jx, jy, jz, cellv = _point_tables(dtype)
         best = np.full(x.shape, np.inf, dtype=dtype)
         value = np.zeros(x.shape, dtype=dtype)
         for dk in (-1, 0, 1):
             for dj in (-1, 0, 1):
                 for di in (-1, 0, 1):
                     h = hash3(xi + di, yi + dj, zi + dk)
-                    sx, sy, sz = POINT_JITTER_SALT
-                    dx = (dtype.type(di) + _PERM[(h + sx) & 255].astype(dtype) * js) - xf
-                    dy = (dtype.type(dj) + _PERM[(h + sy) & 255].astype(dtype) * js) - yf
-                    dz = (dtype.type(dk) + _PERM[(h + sz) & 255].astype(dtype) * js) - zf
+                    dx = (dtype.type(di) + jx[h]) - xf
+                    dy = (dtype.type(dj) + jy[h]) - yf
+                    dz = (dtype.type(dk) + jz[h]) - zf
                     d = dx * dx + dy * dy + dz * dz
                     closer = d < best
                     best = np.where(closer, d, best)
-                    cell = _PERM[(h + POINT_VALUE_SALT) & 255].astype(dtype) * dtype.type(POINT_VALUE_SCALE)
-                    value = np.where(closer, cell, value)
+                    value = np.where(closer, cellv[h], value)
         value = np.clip(value, dtype.type(0), dtype.type(1))
         return np.where(finite, value, dtype.type(np.nan))
 
