@@ -520,3 +520,16 @@ def test_lint_one_file_wall_time(capsys):
     assert r.returncode == 0
     with capsys.disabled():
         print(f"\n[matc lint {MARBLE.name}: {wall * 1000:.0f} ms wall, process start included]")
+
+
+@pytest.mark.parametrize("args", [["lint", MARBLE], ["compile", MARBLE], ["compile", "-t", "json", MARBLE]],
+                         ids=["lint", "compile-bytes", "compile-json"])
+def test_lint_and_compile_do_not_import_numpy_or_oiio(args):
+    """Start-up time: these paths must stay free of the heavy imports."""
+    r = subprocess.run([sys.executable, "-X", "importtime", "-m", "matc", *map(str, args)],
+                       capture_output=True, cwd=ROOT, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    imported = {line.rsplit("|", 1)[-1].strip().split(".")[0] for line in r.stderr.decode().splitlines()
+                if line.startswith("import time:")}
+    assert "numpy" not in imported and "OpenImageIO" not in imported
+    assert "lark" in imported           # the check sees real imports
