@@ -105,3 +105,216 @@ def run_points(source: str, points, stride: int, timings: Optional[Timings] = No
     if timings is not None:
         timings.run_s += time.perf_counter() - t0
     return out
+
+
+# --------------------------------------------------------------------------- materials
+
+_PROGRAMS: dict = {}     # shader source -> compiled ComputeShader (bakes run band after band)
+
+
+def _shader(source: str, timings: Optional[Timings]):
+    got = _PROGRAMS.get(source)
+    if got is None:
+        ctx, got = _compile(source, timings)
+        if len(_PROGRAMS) > 32:
+            for sh in _PROGRAMS.values():
+                sh.release()
+            _PROGRAMS.clear()
+        _PROGRAMS[source] = got
+    return gl_context(), got
+
+
+def _rgba(img, names):
+    """The RGBA float32 texel array the GLSL bitmap interface wants: component
+    k is the image channel that evaluate.Image.channel finds for ``names[k]``
+    (so a grey image serves R, G and B); missing channels read 0 (alpha 1)."""
+    import numpy as np
+
+    h, w = img.height, img.width
+    out = np.zeros((h, w, 4), dtype=np.float32)
+    out[..., 3] = 1.0
+    for k, name in enumerate(names):
+        c = img.channel(name)
+        if c is not None:
+            out[..., k] = img.pixels[..., c]
+    return out
+
+
+def _texture(ctx, pixels):
+    import numpy as np
+
+    h, w = pixels.shape[:2]
+    return ctx.texture((w, h), 4, np.ascontiguousarray(pixels, dtype=np.float32).tobytes(), dtype="f4")
+
+
+def _bind_scene(shader, interface, material, context, dtype):
+    """Textures and the uniforms the shader's initialisers cannot hold (they
+    come from files): bitmaps, the environment image and its irradiance."""
+    import moderngl
+    from .evaluate import _Evaluator, _image, load_image
+
+    ctx = gl_context()
+    textures = []
+    unit = 0
+    for u in interface["uniforms"]:
+        name = u["name"]
+        if u["type"] != "sampler2D" or name not in shader:
+            continue
+        if name == "matc_env_image":
+            env = context.environment
+            if env.kind != "image":
+                continue
+            img = load_image(env.file or "")
+            px = _rgba(img, ("R", "G", "B", "A")) if img.pixels.shape[2] >= 3 else \
+                _rgba(img, ("color_r", "color_g", "color_b", "alpha"))
+        else:
+            node = int(name.rsplit("_", 1)[1])
+            px = _rgba(_image(context, node), ("color_r", "color_g", "color_b", "color_a"))
+        tex = _texture(ctx, px)
+        tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        tex.use(location=unit)
+        shader[name] = unit
+        textures.append(tex)
+        unit += 1
+    if "matc_env_irradiance" in shader and context.environment.kind == "image":
+        ev = _Evaluator(material, {}, context, dtype)
+        shader["matc_env_irradiance"] = tuple(float(c) for c in ev.irradiance((0.0, 0.0, 1.0), ev.c(0.0)))
+    return textures
+
+
+def _records(material, points, context, layout, n):
+    """(N, stride) float32 surface records from evaluator-style ``points``."""
+    import numpy as np
+    from .evaluate import _Evaluator, _vec
+
+    ev = _Evaluator(material, points, context, np.float32)
+    cols = []
+    for item in layout:
+        member, k = item["member"], item["floats"]
+        if member.startswith("layer_"):
+            layer = item["layer"]
+            vals = [ev.layer(layer, ch) for ch in range(3)]
+        else:
+            vals = list(_vec(points, member, (0.0, 0.0, 0.0)))
+        for v in vals[:k]:
+            cols.append(np.broadcast_to(np.asarray(v, dtype=np.float32), (n,)))
+    return np.stack(cols, axis=1) if cols else np.zeros((n, 0), np.float32)
+
+
+def evaluate_gl(material, output: str = "color", side: str = "front", *, points, context=None,
+                timings: Optional[Timings] = None):
+    """evaluate.evaluate, on the OpenGL driver: the same material, points and
+    context, through the ``points`` compute shader.  float32 only.  Raises
+    MatcError as evaluate does (E700 missing layer or bitmap, E701 no such
+    output side), GlUnavailable without a GL 4.3 context."""
+    import numpy as np
+    from .backends.glsl import emit_glsl
+    from .context import BakeContext
+    from .evaluate import check_context, output_root
+    from .ir import Program
+
+    context = context or BakeContext()
+    output_root(material, output, side)
+    problems = check_context(material, output, side, context, points)
+    if problems:
+        raise MatcError(problems)
+    res = emit_glsl(Program((material,)), form="points", material=material.name, output=output,
+                    side=side, context=context)
+    info = res.interface["points"]
+    layers = {l["member"]: l["layer"] for l in res.interface["layers"]}
+    layout = [dict(item, layer=layers.get(item["member"])) for item in info["points"]["layout"]]
+    n = len(np.atleast_1d(points["u"]))
+    records = _records(material, points, context, layout, n)
+    ctx, shader = _shader(res.source, timings)
+    textures = _bind_scene(shader, res.interface, material, context, np.float32)
+    try:
+        return _run(ctx, shader, records, info["points"]["stride_floats"], timings)
+    finally:
+        for t in textures:
+            t.release()
+
+
+def _run(ctx, shader, records, stride, timings):
+    import numpy as np
+
+    n = records.shape[0]
+    out = np.empty((n, 3), dtype=np.float32)
+    if n == 0:
+        return out
+    t0 = time.perf_counter()
+    chunk = 1 << 20
+    bin_ = ctx.buffer(reserve=max(4, min(n, chunk) * stride * 4))
+    bout = ctx.buffer(reserve=min(n, chunk) * 12)
+    try:
+        bin_.bind_to_storage_buffer(0)
+        bout.bind_to_storage_buffer(1)
+        for s in range(0, n, chunk):
+            e = min(n, s + chunk)
+            if stride:
+                bin_.write(np.ascontiguousarray(records[s:e]).tobytes())
+            if "matc_count" in shader:
+                shader["matc_count"] = e - s
+            shader.run((e - s + 63) // 64)
+            out[s:e] = np.frombuffer(bout.read(size=(e - s) * 12), dtype=np.float32).reshape(-1, 3)
+    finally:
+        bin_.release()
+        bout.release()
+    if timings is not None:
+        timings.run_s += time.perf_counter() - t0
+    return out
+
+
+def bake_image_gl(material, output: str = "color", side: str = "front", *, width: int, height: int,
+                  context=None, timings: Optional[Timings] = None):
+    """The ``compute`` form as shipped: one dispatch writing a width x height
+    rgba32f image (row 0 at the top), read back as (height, width, 3) float32.
+    One sample per pixel, the bake plane of evaluate.plane_points."""
+    import numpy as np
+    from .backends.glsl import LOCAL_SIZE, emit_glsl
+    from .context import BakeContext
+    from .ir import Program
+
+    context = context or BakeContext()
+    res = emit_glsl(Program((material,)), form="compute", material=material.name, output=output,
+                    side=side, context=context)
+    ctx, shader = _shader(res.source, timings)
+    textures = _bind_scene(shader, res.interface, material, context, np.float32)
+    img = ctx.texture((width, height), 4, dtype="f4")
+    try:
+        t0 = time.perf_counter()
+        img.bind_to_image(0, read=False, write=True)
+        lx, ly = LOCAL_SIZE
+        shader.run((width + lx - 1) // lx, (height + ly - 1) // ly)
+        data = np.frombuffer(img.read(), dtype=np.float32).reshape(height, width, 4)[..., :3].copy()
+        if timings is not None:
+            timings.run_s += time.perf_counter() - t0
+        return data
+    finally:
+        img.release()
+        for t in textures:
+            t.release()
+
+
+# --------------------------------------------------------------------------- the bake engine
+
+def gl_bake_engine(material, settings, context, rows):
+    """matc.bake's engine contract: the box-filtered colour of pixel rows
+    ``rows``, through the GLSL of the same material on the same points."""
+    import numpy as np
+    from .evaluate import plane_points
+
+    if settings.precision != "float32":
+        raise MatcError([diag("E901", "the gl engine computes in float32 (GLSL float); "
+                                      "use --precision float32 or --engine numpy")])
+    try:
+        gl_context()
+    except GlUnavailable as e:
+        raise MatcError([diag("E901", f"--engine gl: {e}")]) from None
+    pts = plane_points(settings.width, settings.height, context=context, samples=settings.samples,
+                       rows=rows, side=settings.side, dtype=np.float32)
+    vals = evaluate_gl(material, settings.output, settings.side, points=pts, context=context)
+    n = rows[1] - rows[0]
+    if settings.samples == 1:
+        return vals.reshape(n, settings.width, 3)
+    with np.errstate(all="ignore"):
+        return vals.reshape(n, settings.width, settings.samples, 3).mean(axis=2, dtype=np.float32)

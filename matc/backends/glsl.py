@@ -22,6 +22,7 @@ one output side into an image).  See matc-glsl(7).
 from __future__ import annotations
 
 import json
+import math
 import re
 import struct
 from dataclasses import dataclass, field
@@ -209,7 +210,7 @@ class Needs:
     layers: dict = field(default_factory=dict)         # layer name -> None
     surface: dict = field(default_factory=dict)        # fixed MatcSurface member -> None
     uniforms: dict = field(default_factory=dict)       # uniform name -> declaration info
-    code: dict = field(default_factory=dict)           # extra declarations (tables) -> None
+    bitmaps: dict = field(default_factory=dict)        # bitmap node id -> None
 
     def helper(self, name: str) -> str:
         for d in HELPERS[name].deps:
@@ -222,10 +223,11 @@ class _Emit:
     """The body of one side's function: one precise local per fragment, in
     dependency order, constants written where they are used."""
 
-    def __init__(self, material: Material, needs: Needs, alternative: str):
+    def __init__(self, material: Material, needs: Needs, context):
         self.m = material
         self.needs = needs
-        self.alternative = alternative
+        self.context = context
+        self.current = None     # the fragment id being emitted
         self.lines: list[str] = []
         self.expr: dict[int, str] = {}
         self.n = 0
@@ -259,18 +261,18 @@ class _Emit:
                 continue
             state[i] = 1
             stack.append((i, True))
-            for r in reversed(list(self.inputs(self.m.fragments[i]))):
+            for r in reversed(self.inputs(i, self.m.fragments[i])):
                 if not state.get(r):
                     stack.append((r, False))
         return out
 
-    def inputs(self, frag: Fragment):
-        """The links whose values ``frag`` reads (a non-fade blender ignores its
-        control; an alternative reads only the chosen path)."""
+    def inputs(self, fid: int, frag: Fragment) -> list:
+        """The links whose values ``frag`` reads, as evaluate.reads: a non-fade
+        blender ignores its control, an alternative reads only its chosen path."""
         if isinstance(frag, Blender) and frag.type != BlendType.FADE:
             return [r for r in (frag.data_a, frag.data_b) if r is not None]
         if frag.TYPE == FragmentType.ALTERNATIVE:
-            chosen = _alternative_choice(frag, self.alternative)
+            chosen = chosen_path(frag, fid, self.context)
             return [] if chosen is None else [chosen]
         if isinstance(frag, Matrix) and not any(matrix_rows(frag)):
             return []
@@ -279,12 +281,9 @@ class _Emit:
     def run(self, root: int) -> str:
         for i in self.order(root):
             frag = self.m.fragments[i]
+            self.current = i
             self.expr[i] = EMITTERS[frag.TYPE](self, frag)
         return self.expr[root]
-
-
-def _alternative_choice(frag, alternative: str):
-    return frag.alt_a if alternative == "a" else frag.alt_b
 
 
 # --------------------------------------------------------------------------- per fragment type
@@ -368,9 +367,10 @@ EMITTERS: dict[FragmentType, Callable] = {
 #: MatcSurface's fixed members, always present (so an engine's binding code does
 #: not change with the material), then one float per geometry layer read.
 SURFACE_MEMBERS = (
-    ("position", "vec3", "object-space position of the shaded point"),
-    ("normal", "vec3", "unit surface normal, eye space (the side being shaded)"),
-    ("view", "vec3", "unit vector from the point towards the viewer, eye space ((0, 0, 1) facing the camera)"),
+    ("position", "vec3", "surface position (the evaluator's points['position'])"),
+    ("normal", "vec3", "unit shading normal of the side being shaded (flipped on back faces)"),
+    ("eye", "vec3", "unit vector from the point towards the viewer"),
+    ("view", "vec3", "the shading normal in eye space, (0, 0, 1) facing the camera: the view fragment"),
 )
 
 
@@ -403,7 +403,7 @@ def _sides(program: Program):
                 yield m, o.label, "back", o.back, o.back == o.front
 
 
-def _functions(program: Program, alternative: str, keep=None):
+def _functions(program: Program, context, keep=None):
     """([(SideFunction, code)], Needs) for every side (or those ``keep`` names)."""
     needs = Needs()
     out = []
@@ -416,7 +416,7 @@ def _functions(program: Program, alternative: str, keep=None):
             sf = SideFunction(m.name, label, side, name, front)
             code = f"vec3 {name}(MatcSurface s)\n{{\n    return {front}(s);\n}}\n"
         else:
-            e = _Emit(m, needs, alternative)
+            e = _Emit(m, needs, context)
             value = e.run(root)
             body = "\n".join(e.lines + [f"    return {value};"])
             sf = SideFunction(m.name, label, side, name, None)
@@ -467,7 +467,7 @@ def _chosen_sides(program: Program, form: str, material, output, side) -> list[s
 
 def emit_glsl(program: Program, *, version: str = "450", form: str = "functions",
               material: Optional[str] = None, output: str = "color", side: str = "front",
-              alternative: str = "a", source_name: Optional[str] = None,
+              alternative: Optional[str] = None, source_name: Optional[str] = None,
               context=None) -> GlslResult:
     """GLSL for ``program``.  ``form``: ``functions`` (every output side of every
     material), ``fragment`` (a complete fragment shader drawing ``material``'s
@@ -486,16 +486,19 @@ def emit_glsl(program: Program, *, version: str = "450", form: str = "functions"
                      f"--glsl-version 450, or --glsl-form fragment with {version}")
     if side not in ("front", "back"):
         raise _usage(f"side {side!r} is neither front nor back")
-    if alternative not in ("a", "b"):
+    if alternative not in (None, "a", "b"):
         raise _usage(f"alternative {alternative!r} is neither a nor b")
     names = [m.name for m in program.materials]
     if material is not None and material not in names:
         raise _usage(f"no material '{material}' (have: {', '.join(names) or 'none'})")
+    context = _scene(context)
+    if alternative is not None:
+        context = context.replace(alternative=alternative)
     keep, target = None, None
     if form != "functions":
         target, keep = _chosen_sides(program, form, material, output, side)
         program = Program(tuple(m for m in program.materials if m.name == target), program.source)
-    functions, needs = _functions(program, alternative, keep)
+    functions, needs = _functions(program, context, keep)
     return _assemble(program, version, form, functions, needs, target, output, side,
                      alternative, source_name, context)
 
@@ -586,38 +589,50 @@ def _layer_expr(source, layer: str) -> str:
             "z": "vec3(s.position.z)", "position": "s.position", "normal": "s.normal"}[source]
 
 
-def _compute_main(members, functions, needs, context):
+def bake_directions(context, side: str):
+    """(normal, eye, view) of the bake plane, as evaluate.plane_points computes
+    them (float64, then float32 in the shader): on the back side the plane is
+    seen from behind, so normal and eye are flipped."""
+    from ..context import eye_frame, normalize
+    normal = normalize(context.normal, "normal")
+    eye = normalize(context.view, "view direction")
+    if side == "back":
+        normal = tuple(-c for c in normal)
+        eye = tuple(-c for c in eye)
+    axes = eye_frame(eye, context.up)
+    view = tuple(sum(normal[i] * axis[i] for i in range(3)) for axis in axes)
+    return normal, eye, view
+
+
+def _compute_main(members, functions, needs, context, side):
     """Compute shader baking one side into an image over the bake plane of
-    matc.context (pixel (x, y) of W x H: u = (x + 0.5)/W, v = 1 - (y + 0.5)/H,
-    position (u, v, 0)); normal and view are uniforms, layers come from the
-    context's layer sources."""
+    evaluate.plane_points (pixel (x, y) of W x H: u = (x + 0.5)/W, v = 1 - (y +
+    0.5)/H, position (u, v, 0)), one sample per pixel; layers come from the
+    context's layer sources, normal, eye and view are uniforms."""
     (sf, _), = functions
-    layers = getattr(context, "layers", None)
-    if layers is None:
-        from ..context import DEFAULT_LAYERS as layers
     sets = []
     for layer in needs.layers:
-        src = layers.get(layer)
+        src = context.layers.get(layer)
         if src is None:
-            raise MatcError([diag("E700", f"the material reads geometry layer {layer!r}, which the bake "
-                                          f"context does not provide; give it with --layer {layer}=SOURCE")])
+            raise MatcError([diag("E700", f"the material reads geometry layer '{layer}', which the bake "
+                                          f"context lacks; provide it with --layer {layer}=SOURCE")])
         sets.append(f"    s.{layer_field(layer)} = {_layer_expr(src, layer)};")
-    normal = getattr(context, "normal", (0.0, 0.0, 1.0))
-    view = getattr(context, "view", (0.0, 0.0, 1.0))
+    normal, eye, view = bake_directions(context, side)
     lx, ly = LOCAL_SIZE
+    uniforms = [("matc_bake_normal", normal), ("matc_bake_eye", eye), ("matc_bake_view", view)]
+    decls = "".join(f"uniform vec3 {n} = {vec3_literal(v)};\n" for n, v in uniforms)
     src = f"""layout(local_size_x = {lx}, local_size_y = {ly}) in;
 layout(rgba32f, binding = 0) uniform writeonly image2D {_IMAGE};
-uniform vec3 matc_bake_normal = {vec3_literal(normal)};
-uniform vec3 matc_bake_view = {vec3_literal(view)};
-
-// The bake plane of matc.context: row 0 of the image is the top (v near 1).
+{decls}
+// The bake plane of evaluate.plane_points; row 0 of the image is the top (v near 1).
 MatcSurface matc_bake_surface(ivec2 p, ivec2 size)
 {{
     MATC_PRECISE float u = (float(p.x) + 0.5) / float(size.x);
-    MATC_PRECISE float v = 1.0 - (float(p.y) + 0.5) / float(size.y);
+    MATC_PRECISE float v = (float(size.y - p.y) - 0.5) / float(size.y);
     MatcSurface s;
     s.position = vec3(u, v, 0.0);
     s.normal = matc_bake_normal;
+    s.eye = matc_bake_eye;
     s.view = matc_bake_view;
 {chr(10).join(sets)}
     return s;
@@ -634,9 +649,8 @@ void main()
 """
     info = {"local_size": [lx, ly, 1], "image": {"name": _IMAGE, "format": "rgba32f", "binding": 0,
                                                   "row0": "top"},
-            "uniforms": [{"name": "matc_bake_normal", "type": "vec3", "default": list(normal)},
-                         {"name": "matc_bake_view", "type": "vec3", "default": list(view)}],
-            "function": sf.name}
+            "uniforms": [{"name": n, "type": "vec3", "default": list(v)} for n, v in uniforms],
+            "side": side, "function": sf.name}
     return src, info
 
 
@@ -664,7 +678,7 @@ def _assemble(program, version, form, functions, needs, target, output, side, al
         "matc_glsl_interface": INTERFACE_VERSION,
         "glsl_version": f"{version} core",
         "form": form,
-        "alternative": alternative,
+        "alternative": context.alternative,
         "precise_macro": "MATC_PRECISE",
         "surface": {"struct": "MatcSurface",
                     "members": [{"name": n, "type": t, "meaning": w} for n, t, w in members]},
@@ -683,7 +697,7 @@ def _assemble(program, version, form, functions, needs, target, output, side, al
         interface["points"] = info
     elif form == "compute":
         src, info = _compute_main(members, [(sf, c) for sf, c in functions if sf.side == side], needs,
-                                  context)
+                                  context, side)
         parts.append(src)
         interface["compute"] = info
     return GlslResult("\n".join(parts), interface)
@@ -853,6 +867,201 @@ vec3 matc_noise{kind}(vec3 p)
             **kinds}
 
 
+def _scene_helpers() -> dict[str, Helper]:
+    """GLSL for evaluate._Evaluator's light, environment and bitmap code, in
+    the same operation order."""
+    inv2pi, invpi, two3 = (float_literal(1.0 / (2.0 * math.pi)), float_literal(1.0 / math.pi),
+                           float_literal(2.0 / 3.0))
+    return {
+        "matc_relu": Helper("""\
+// np.maximum(x, 0): NaN propagates (GLSL's max() need not), +-0 gives +0.
+float matc_relu(float x)
+{
+    return isnan(x) ? x : (x > 0.0 ? x : 0.0);
+}
+
+vec3 matc_relu3(vec3 x)
+{
+    return vec3(matc_relu(x.x), matc_relu(x.y), matc_relu(x.z));
+}
+
+// a.b summed left to right (dot() may be fused or reordered).
+float matc_dot(vec3 a, vec3 b)
+{
+    MATC_PRECISE float r = a.x * b.x + a.y * b.y + a.z * b.z;
+    return r;
+}
+"""),
+        "matc_lights": Helper("""\
+// Light i seen from p: the unit direction towards it and its attenuation.
+void matc_light_at(int i, vec3 p, out vec3 L, out float att)
+{
+    vec4 lv = matc_light_vector[i];
+    if (lv.w == 0.0) {
+        L = lv.xyz;
+        att = 1.0;
+        return;
+    }
+    MATC_PRECISE vec3 d = lv.xyz - p;
+    MATC_PRECISE float d2 = matc_dot(d, d);
+    MATC_PRECISE float inv = 1.0 / sqrt(d2);
+    MATC_PRECISE vec3 dl = d * inv;
+    MATC_PRECISE float a = 1.0 / d2;
+    L = d2 > 0.0 ? dl : vec3(0.0);
+    att = d2 > 0.0 ? a : 0.0;
+}
+
+// Direct light at normal n with normal falloff f: (1 - f) of a flat surface,
+// max(0, n.L), and f of random normals over the hemisphere, (1 + n.L) / 4.
+vec3 matc_direct(vec3 p, vec3 n, float f)
+{
+    MATC_PRECISE vec3 total = vec3(0.0);
+    for (int i = 0; i < matc_light_count && i < 8; i++) {
+        vec3 L;
+        float att;
+        matc_light_at(i, p, L, att);
+        MATC_PRECISE float c = matc_dot(n, L);
+        MATC_PRECISE float d = (1.0 - f) * matc_relu(c) + f * (1.0 + c) * 0.25;
+        MATC_PRECISE float w = d * att;
+        total = total + matc_light_color[i] * w;
+    }
+    return total;
+}
+""", ("matc_relu",)),
+        "matc_sample": Helper(f"""\
+// Bitmap look-up at (u, v), as evaluate's sample: u rightwards, v upwards,
+// repeat (v clamps when clamp_v), bilinear between texel centres or the
+// nearest texel, texels fetched (so no driver filtering or wrap applies).
+// Image row 0 is the top and sits at texel row 0.  NaN/inf coordinates: NaN.
+vec4 matc_sample4(sampler2D img, float u, float v, bool filtered, bool clamp_v)
+{{
+    if (isnan(u) || isinf(u) || isnan(v) || isinf(v))
+        return vec4({NAN});
+    ivec2 size = textureSize(img, 0);
+    int W = size.x, H = size.y;
+    MATC_PRECISE float fu = u - floor(u);
+    if (fu >= 1.0)
+        fu = 0.0;
+    MATC_PRECISE float fv;
+    if (clamp_v) {{
+        fv = clamp(v, 0.0, 1.0);
+    }} else {{
+        fv = v - floor(v);
+        if (fv >= 1.0)
+            fv = 0.0;
+    }}
+    if (!filtered) {{
+        MATC_PRECISE float sx = fu * float(W), sy = fv * float(H);
+        int ix = min(int(floor(sx)), W - 1);
+        int iy = min(int(floor(sy)), H - 1);
+        return texelFetch(img, ivec2(ix, H - 1 - iy), 0);
+    }}
+    MATC_PRECISE float x = fu * float(W) - 0.5;
+    MATC_PRECISE float y = fv * float(H) - 0.5;
+    float x0 = floor(x), y0 = floor(y);
+    MATC_PRECISE float tx = x - x0;
+    MATC_PRECISE float ty = y - y0;
+    int ix0 = (int(x0) + W) % W;        // x0 >= -1: GLSL's % wants operands >= 0
+    int ix1 = (ix0 + 1) % W;
+    int iy0, iy1;
+    if (clamp_v) {{
+        iy0 = clamp(int(y0), 0, H - 1);
+        iy1 = clamp(int(y0) + 1, 0, H - 1);
+    }} else {{
+        iy0 = (int(y0) + H) % H;
+        iy1 = (iy0 + 1) % H;
+    }}
+    int r0 = H - 1 - iy0, r1 = H - 1 - iy1;
+    MATC_PRECISE vec4 a = texelFetch(img, ivec2(ix0, r0), 0) * (1.0 - tx) + texelFetch(img, ivec2(ix1, r0), 0) * tx;
+    MATC_PRECISE vec4 b = texelFetch(img, ivec2(ix0, r1), 0) * (1.0 - tx) + texelFetch(img, ivec2(ix1, r1), 0) * tx;
+    MATC_PRECISE vec4 r = a * (1.0 - ty) + b * ty;
+    return r;
+}}
+
+// A texture fragment: components of the RGBA bitmap per channel (-1: none, 0).
+vec3 matc_sample(sampler2D img, float u, float v, bool filtered, ivec3 comps)
+{{
+    if (isnan(u) || isinf(u) || isnan(v) || isinf(v))
+        return vec3({NAN});
+    vec4 t = matc_sample4(img, u, v, filtered, false);
+    return vec3(comps.x < 0 ? 0.0 : t[comps.x], comps.y < 0 ? 0.0 : t[comps.y],
+                comps.z < 0 ? 0.0 : t[comps.z]);
+}}
+"""),
+        "matc_environment": Helper(f"""\
+// What the environment shows along unit direction d.
+vec3 matc_environment(vec3 d)
+{{
+    if (matc_env_kind == 0)
+        return matc_env_color;
+    if (matc_env_kind == 1) {{
+        MATC_PRECISE float t = (1.0 + d.z) * 0.5;
+        MATC_PRECISE vec3 r = matc_env_ground + (matc_env_zenith - matc_env_ground) * t;
+        return r;
+    }}
+    MATC_PRECISE float u = 0.5 + atan(d.y, d.x) * {inv2pi};
+    MATC_PRECISE float v = 0.5 + asin(clamp(d.z, -1.0, 1.0)) * {invpi};
+    return matc_sample4(matc_env_image, u, v, true, true).rgb;
+}}
+
+// Ambient light at normal n: the environment's cosine-weighted mean over the
+// hemisphere (exact for uniform and sky; precomputed for an image).
+vec3 matc_irradiance(vec3 n, float f)
+{{
+    if (matc_env_kind == 0)
+        return matc_env_color;
+    if (matc_env_kind == 1) {{
+        MATC_PRECISE float nz = n.z * (1.0 - f * 0.5);
+        MATC_PRECISE float t = (1.0 + nz * {two3}) * 0.5;
+        MATC_PRECISE vec3 r = matc_env_ground + (matc_env_zenith - matc_env_ground) * t;
+        return r;
+    }}
+    return matc_env_irradiance;
+}}
+
+// The view direction e mirrored about n.
+vec3 matc_reflect(vec3 n, vec3 e)
+{{
+    MATC_PRECISE float ne = matc_dot(n, e);
+    MATC_PRECISE vec3 r = 2.0 * ne * n - e;
+    return r;
+}}
+""", ("matc_relu", "matc_sample")),
+        "matc_refract": Helper("""\
+// The view direction e refracted into the surface (eta = 1 / refraction index);
+// mirrored instead on total internal reflection.
+vec3 matc_refract(vec3 n, vec3 e, float eta)
+{
+    MATC_PRECISE float cosi = matc_dot(n, e);
+    MATC_PRECISE float k = 1.0 - eta * eta * (1.0 - cosi * cosi);
+    MATC_PRECISE float root = sqrt(matc_relu(k));
+    MATC_PRECISE vec3 t = -eta * e + (eta * cosi - root) * n;
+    MATC_PRECISE vec3 r = 2.0 * cosi * n - e;
+    return k < 0.0 ? r : t;
+}
+""", ("matc_environment",)),
+        "matc_volume": Helper("""\
+// Volume: "wrap" lighting per channel, max(0, (n.L + c) / (1 + c)) per light.
+vec3 matc_volume(vec3 p, vec3 n, vec3 wrap)
+{
+    MATC_PRECISE vec3 total = vec3(0.0);
+    for (int i = 0; i < matc_light_count && i < 8; i++) {
+        vec3 L;
+        float att;
+        matc_light_at(i, p, L, att);
+        MATC_PRECISE float c = matc_dot(n, L);
+        MATC_PRECISE vec3 w = matc_relu3((vec3(c) + wrap) / (1.0 + wrap));
+        total = total + matc_light_color[i] * w * att;
+    }
+    return total;
+}
+""", ("matc_lights",)),
+    }
+
+
+HELPERS.update(_scene_helpers())
+
+
 HELPERS.update(_noise_helpers())
 
 
@@ -863,10 +1072,193 @@ def _noise(e: _Emit, f) -> str:
 EMITTERS[FragmentType.NOISE] = _noise
 
 
-# --------------------------------------------------------------------------- the surface
+# --------------------------------------------------------------------------- the surface and the scene
+
+MAX_LIGHTS = 8
+ENV_KINDS = {"uniform": 0, "sky": 1, "image": 2}
+#: bitmap layer names -> the component of the RGBA bitmap sampler they read
+#: (evaluate.Image.channel's conventions; an engine binds a grey image as RGB)
+BITMAP_COMPONENTS = {"color_r": 0, "r": 0, "color_g": 1, "g": 1, "color_b": 2, "b": 2,
+                     "color_a": 3, "alpha": 3, "a": 3}
+
+
+def _scene(context):
+    """The context the uniforms' defaults come from (matc.context, numpy-free)."""
+    if context is None:
+        from ..context import BakeContext
+        context = BakeContext()
+    return context
+
+
+def _uniform(e: _Emit, name: str, gtype: str, meaning: str, default=None, array: int = 0,
+             declaration: Optional[str] = None):
+    if name not in e.needs.uniforms:
+        decl = declaration or (f"uniform {gtype} {name}" + (f"[{array}]" if array else "")
+                               + (f" = {default}" if isinstance(default, str) else "") + ";")
+        e.needs.uniforms[name] = {"declaration": decl, "name": name, "type": gtype,
+                                  "array": array or None, "meaning": meaning}
+    return name
+
+
+def _lights_uniforms(e: _Emit):
+    from ..context import normalize
+    ctx = _scene(e.context)
+    lights = list(ctx.lights)[:MAX_LIGHTS]
+    vecs, cols = [], []
+    for li in lights:
+        v = normalize(li.vector, "light direction") if li.kind == "directional" else li.vector
+        vecs.append(f"vec4({', '.join(float_literal(c) for c in v)}, {1.0 if li.kind == 'point' else 0.0})")
+        cols.append(vec3_literal(li.color))
+    pad = MAX_LIGHTS - len(lights)
+    vecs += ["vec4(0.0)"] * pad
+    cols += ["vec3(0.0)"] * pad
+    _uniform(e, "matc_light_count", "int", "how many of the lights are on (at most MATC_MAX_LIGHTS)",
+             str(len(lights)))
+    _uniform(e, "matc_light_vector", "vec4", "per light: xyz = unit direction towards a directional "
+             "light (w = 0) or a point light's position (w = 1; attenuation 1/d^2)",
+             f"vec4[{MAX_LIGHTS}]({', '.join(vecs)})", MAX_LIGHTS)
+    _uniform(e, "matc_light_color", "vec3", "per light: its colour",
+             f"vec3[{MAX_LIGHTS}]({', '.join(cols)})", MAX_LIGHTS)
+    e.needs.helper("matc_lights")
+
+
+def _env_uniforms(e: _Emit):
+    ctx = _scene(e.context)
+    env = ctx.environment
+    _uniform(e, "matc_env_kind", "int", "environment: 0 uniform colour, 1 sky gradient in z, "
+             "2 equirectangular image (z up)", str(ENV_KINDS[env.kind]))
+    _uniform(e, "matc_env_color", "vec3", "uniform environment colour", vec3_literal(env.color))
+    _uniform(e, "matc_env_zenith", "vec3", "sky colour straight up", vec3_literal(env.zenith))
+    _uniform(e, "matc_env_ground", "vec3", "sky colour straight down", vec3_literal(env.ground))
+    _uniform(e, "matc_env_image", "sampler2D", "equirectangular environment (RGB, row 0 at the top, "
+             "bound as stored: the shader flips rows itself)")
+    _uniform(e, "matc_env_irradiance", "vec3", "image environment: its cosine-weighted mean (the "
+             "ambient light it gives; matc.evaluate computes it)", "vec3(0.0)")
+    e.needs.helper("matc_environment")
+
+
+def _falloff(frag) -> float:
+    f = frag.normal_falloff
+    return min(max(f, 0.0), 1.0) if f == f else 0.0
+
+
+def _light(e: _Emit, f) -> str:
+    from ..ir import LightType as T
+    k = f.type
+    direct = k in (T.DIRECT, T.DIRECT_AND_AMBIENT, T.BACK_DIRECT, T.BACK_DIRECT_AND_AMBIENT)
+    ambient = k in (T.AMBIENT, T.DIRECT_AND_AMBIENT, T.BACK_AMBIENT, T.BACK_DIRECT_AND_AMBIENT)
+    back = k in (T.BACK_DIRECT, T.BACK_AMBIENT, T.BACK_DIRECT_AND_AMBIENT)
+    n = "-s.normal" if back else "s.normal"
+    fo = float_literal(_falloff(f))
+    parts = []
+    if direct:
+        _lights_uniforms(e)
+        parts.append(f"matc_direct(s.position, {n}, {fo})")
+    if ambient:
+        _env_uniforms(e)
+        parts.append(f"matc_irradiance({n}, {fo})")
+    # evaluate starts from zeros and adds: 0 + x, which turns -0.0 into +0.0
+    return e.local(f, " + ".join(["vec3(0.0)"] + parts))
+
+
+def _rough(e: _Emit, f, sharp: str, diffuse_normal: str) -> str:
+    fo = _falloff(f)
+    if fo == 0:
+        return sharp
+    lf = float_literal(fo)
+    return f"(1.0 - {lf}) * {sharp} + {lf} * matc_irradiance({diffuse_normal}, {lf})"
+
+
+def _reflection(e: _Emit, f) -> str:
+    _env_uniforms(e)
+    sharp = "matc_environment(matc_reflect(s.normal, s.eye))"
+    return e.local(f, _rough(e, f, sharp, "s.normal"))
+
+
+def _transparency(e: _Emit, f) -> str:
+    import math
+    _env_uniforms(e)
+    ior = f.refraction_index
+    eta = 1.0 / ior if (ior == ior and 0.0 < ior < math.inf) else 1.0
+    e.needs.helper("matc_refract")
+    sharp = f"matc_environment(matc_refract(s.normal, s.eye, {float_literal(eta)}))"
+    return e.local(f, _rough(e, f, sharp, "-s.normal"))
+
+
+def _volume(e: _Emit, f) -> str:
+    _lights_uniforms(e)
+    wrap = [c if c == c and c > 0 else 0.0 for c in (f.col_r, f.col_g, f.col_b)]
+    e.needs.helper("matc_volume")
+    return e.local(f, f"matc_volume(s.position, s.normal, {vec3_literal(wrap)})")
+
 
 def _view(e: _Emit, f) -> str:
     return "s.view"
 
 
-EMITTERS[FragmentType.VIEW] = _view
+def _geometry(e: _Emit, f) -> str:
+    chans = []
+    for i, layer in enumerate((f.layer_r, f.layer_g, f.layer_b)):
+        if not layer:
+            chans.append("0.0")
+        else:
+            e.needs.layers.setdefault(layer, None)
+            chans.append(f"s.{layer_field(layer)}.{'xyz'[i]}")
+    return e.local(f, f"vec3({', '.join(chans)})")
+
+
+def bitmap_sampler(node: int) -> str:
+    return f"matc_bitmap_{node}"
+
+
+def _texture(e: _Emit, f) -> str:
+    comps = []
+    for layer in (f.layer_r, f.layer_g, f.layer_b):
+        if not layer:
+            comps.append(-1)
+            continue
+        c = BITMAP_COMPONENTS.get(layer.lower())
+        if c is None:
+            raise _usage(f"texture of bitmap node {f.bitmap} reads layer {layer!r}; the GLSL back-end "
+                         f"reads the layers {', '.join(sorted(BITMAP_COMPONENTS))} of an RGBA bitmap")
+        comps.append(c)
+    name = _uniform(e, bitmap_sampler(f.bitmap), "sampler2D",
+                    f"bitmap node {f.bitmap}: RGBA (grey images as R = G = B), row 0 at the top, bound "
+                    f"as stored; any filter and wrap mode (the shader fetches texels itself)")
+    e.needs.helper("matc_sample")
+    e.needs.bitmaps.setdefault(f.bitmap, None)
+    m = e.link(f.mapping)
+    sel = ", ".join(str(c) for c in comps)
+    return e.local(f, f"matc_sample({name}, {m}.x, {m}.y, {'true' if f.filtered else 'false'}, "
+                      f"ivec3({sel}))")
+
+
+def animation_uniform(label: str) -> str:
+    return f"matc_animation_{mangle(label)}"
+
+
+def _animation(e: _Emit, f) -> str:
+    ctx = _scene(e.context)
+    return _uniform(e, animation_uniform(f.label), "vec3", f"the value of animation {f.label!r}",
+                    vec3_literal(ctx.animation(f.label)))
+
+
+def chosen_path(frag, fid: int, context):
+    """evaluate.chosen_path, without numpy: the context's choice for this
+    alternative, or the other path when the chosen one is not linked."""
+    pick = _scene(context).choice(fid, frag.name)
+    first, second = (frag.alt_b, frag.alt_a) if pick == "b" else (frag.alt_a, frag.alt_b)
+    return first if first is not None else second
+
+
+def _alternative(e: _Emit, f) -> str:
+    r = chosen_path(f, e.current, e.context)
+    return "vec3(0.0)" if r is None else e.expr[r]
+
+
+EMITTERS.update({
+    FragmentType.LIGHT: _light, FragmentType.REFLECTION: _reflection,
+    FragmentType.TRANSPARENCY: _transparency, FragmentType.VOLUME: _volume,
+    FragmentType.VIEW: _view, FragmentType.GEOMETRY: _geometry, FragmentType.TEXTURE: _texture,
+    FragmentType.ANIMATION: _animation, FragmentType.ALTERNATIVE: _alternative,
+})
