@@ -6,10 +6,10 @@ float32 path is exactly what a float32 GLSL shader computes from the same
 constants (all of them are module-level below, for the GLSL writer to reuse).
 
 Soundness at huge coordinates: each coordinate is first wrapped into
-[0, PERIOD) with ``fmod``, which is exact in every precision (the remainder of
-two floats is always representable), so the lattice index ``floor(x)`` is a
-small integer and ``x - floor(x)`` a true fraction even at 1e7, 1e30 or the
-largest float.  A naive ``int(floor(x))`` overflows there, and float32
+(-PERIOD, PERIOD) with ``fmod``, which is exact in every precision (the
+remainder of two floats is always representable), so the lattice index
+``floor(x) & 255`` comes from a small integer and ``x - floor(x)`` is a true
+fraction even at 1e7, 1e30 or the largest float.  A naive ``int(floor(x))`` overflows there, and float32
 ``x - floor(x)`` is 0 above 2**24.  No float64 is used in the float32 path.
 
 Results:
@@ -84,12 +84,10 @@ def _grad_tables(dtype):
 
 
 def wrap(x: np.ndarray) -> np.ndarray:
-    """``x`` mod PERIOD in [0, PERIOD), exactly, in ``x``'s dtype (finite x)."""
-    p = x.dtype.type(PERIOD)
-    r = np.fmod(x, p)
-    r = np.where(r < 0, r + p, r)
-    # r + PERIOD can round up to PERIOD for a tiny negative r: that is cell 0.
-    return np.where(r >= p, x.dtype.type(0), r)
+    """``fmod(x, PERIOD)``, in (-PERIOD, PERIOD): exact in every precision, and
+    never larger in magnitude than ``x``, so no precision is lost near 0 (adding
+    PERIOD to negative values would cost float32 seven bits there)."""
+    return np.fmod(x, x.dtype.type(PERIOD))
 
 
 _POINT_TABLES: dict = {}
@@ -113,9 +111,9 @@ def hash3(i, j, k):
 
 
 def _lattice(c):
-    """(cell index as int, fraction in [0, 1)) of wrapped coordinates."""
+    """(cell index in 0..255, fraction in [0, 1)) of wrapped coordinates."""
     f = np.floor(c)
-    return f.astype(np.intp), c - f
+    return f.astype(np.intp) & (PERIOD - 1), c - f
 
 
 def _fade(t):
