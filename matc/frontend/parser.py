@@ -40,9 +40,9 @@ GRAMMAR_NAME = "matc.lark"
 
 def grammar_path() -> Path:
     """The grammar ships in the repository's grammar/ folder; an installed copy
-    lives in matc/data/."""
+    lives in matc/data/grammar/ (a link to the same folder)."""
     here = Path(__file__).resolve().parent.parent
-    for p in (here.parent / "grammar" / GRAMMAR_NAME, here / "data" / GRAMMAR_NAME):
+    for p in (here.parent / "grammar" / GRAMMAR_NAME, here / "data" / "grammar" / GRAMMAR_NAME):
         if p.exists():
             return p
     raise FileNotFoundError(GRAMMAR_NAME)
