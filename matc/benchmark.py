@@ -1,0 +1,239 @@
+"""The speed/accuracy trade of baking one material, measured (``matc bench``).
+
+For each size, the material is baked (in memory, through ``matc.bake``'s
+banded ``bake_array``, so exactly what ``matc bake`` computes, minus the
+file) at every combination of precision (float32, float64), samples per
+pixel (1, 4, 16) and, when the output reads an alternative, path A and B.
+Each bake is compared with the reference of its size: float64, 64 samples,
+path A (the path a renderer prefers).  So path-B rows say what the fallback
+costs against the real thing, not only its own rounding.
+
+Measures, per row:
+
+* ``seconds``: wall time of the bake (time.perf_counter), the best of
+  ``repeat`` runs, without tracing.
+* ``peak_mib``: the peak of memory allocated through Python's allocators
+  during one more run of the bake (``memory="separate"``, the default; with
+  "inline" the timed run itself is traced, which saves the extra run and
+  costs the timing a few per cent), above what was allocated before it,
+  measured with tracemalloc (numpy reports its array buffers to
+  tracemalloc, so arrays count; the interpreter and libraries' own static
+  memory do not).  Includes the result image.  None when not measured.
+* ``max_abs_error``: the largest |bake - reference| over all pixels and
+  channels; NaN against NaN and equal infinities count as equal, NaN or inf
+  against anything else as an infinite error.
+* ``psnr_db``: 10 log10(1 / MSE) over all pixels and channels, peak 1 (the
+  linear [0, 1] range textures store): inf for an exact match.
+"""
+from __future__ import annotations
+
+import math
+import time
+import tracemalloc
+from dataclasses import asdict, dataclass, field
+from typing import Optional, Sequence
+
+import numpy as np
+
+from .bake import BakeSettings, bake_array, check_settings
+from .context import BakeContext
+from .diagnostics import MatcError, diag
+from .evaluate import needed, output_root
+from .ir import Alternative, Material
+
+PRECISIONS = ("float32", "float64")
+SAMPLES = (1, 4, 16)
+SIZES = (64, 128)
+REFERENCE = ("float64", 64)        # precision, samples
+QUICK_SIZES = (64,)
+QUICK_SAMPLES = (1, 4)
+
+
+@dataclass(frozen=True)
+class Row:
+    width: int
+    height: int
+    precision: str
+    samples: int
+    alternative: str
+    seconds: float
+    peak_mib: Optional[float]
+    max_abs_error: float
+    psnr_db: float
+    reference: bool = False
+
+    @property
+    def points(self) -> int:
+        return self.width * self.height * self.samples
+
+
+@dataclass(frozen=True)
+class Bench:
+    material: str
+    output: str
+    side: str
+    alternatives: tuple          # the paths benchmarked: ("a",) or ("a", "b")
+    rows: tuple = field(default_factory=tuple)
+    memory: str = "separate"     # how peak_mib was measured (MEMORY)
+
+
+def uses_alternative(material: Material, output: str, side: str, context: BakeContext) -> bool:
+    """Whether the output side reads an alternative under either choice."""
+    root = output_root(material, output, side)
+    for pick in ("a", "b"):
+        ctx = context.replace(alternative=pick, alternatives={})
+        if any(isinstance(material.fragments[f], Alternative) for f in needed(material, root, ctx)):
+            return True
+    return False
+
+
+def compare(got: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
+    """(max abs error, PSNR in dB with peak 1) of ``got`` against ``ref``."""
+    a = got.astype(np.float64)
+    b = ref.astype(np.float64)
+    with np.errstate(all="ignore"):
+        same = (a == b) | (np.isnan(a) & np.isnan(b))
+        d = np.where(same, 0.0, np.abs(a - b))
+        d = np.where(np.isnan(d), np.inf, d)
+        worst = float(d.max()) if d.size else 0.0
+        mse = float(np.mean(d * d)) if d.size else 0.0
+    if mse == 0.0:
+        return worst, math.inf
+    return worst, 10.0 * math.log10(1.0 / mse)
+
+
+def _timed(material, settings, context, repeat):
+    best, px = math.inf, None
+    for _ in range(max(1, repeat)):
+        t0 = time.perf_counter()
+        px = bake_array(material, settings, context)
+        best = min(best, time.perf_counter() - t0)
+    return px, best
+
+
+def _traced(material, settings, context):
+    """(pixels, seconds, peak MiB) of one bake under tracemalloc."""
+    started = not tracemalloc.is_tracing()
+    if started:
+        tracemalloc.start()
+    try:
+        tracemalloc.reset_peak()
+        base = tracemalloc.get_traced_memory()[0]
+        t0 = time.perf_counter()
+        px = bake_array(material, settings, context)
+        secs = time.perf_counter() - t0
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        if started:
+            tracemalloc.stop()
+    return px, secs, max(0, peak - base) / (1 << 20)
+
+
+MEMORY = ("separate", "inline", "off")
+
+
+def run_bench(material: Material, context: Optional[BakeContext] = None, *, output: str = "color",
+              side: str = "front", sizes: Sequence = SIZES, samples: Sequence[int] = SAMPLES,
+              precisions: Sequence[str] = PRECISIONS, alternatives: Optional[Sequence[str]] = None,
+              repeat: int = 1, memory: str = "separate", progress=None) -> Bench:
+    """Bake ``material`` over the grid and compare each bake with its size's
+    reference.  ``sizes`` holds N or (W, H); ``alternatives`` None means
+    ("a", "b") when the output reads an alternative, else ("a",).
+    ``memory`` is one of MEMORY (see the module docstring).
+    ``progress(text)`` is told what runs next."""
+    context = context or BakeContext()
+    sizes = [(s, s) if isinstance(s, int) else tuple(s) for s in sizes]
+    if memory not in MEMORY:
+        raise MatcError([diag("E901", f"memory must be one of {', '.join(MEMORY)}, not '{memory}'")])
+    for p in precisions:
+        if p not in PRECISIONS:
+            raise MatcError([diag("E901", f"precision must be float32 or float64, not '{p}'")])
+    if alternatives is None:
+        alternatives = ("a", "b") if uses_alternative(material, output, side, context) else ("a",)
+    for (w, h) in sizes:
+        for n in list(samples) + [REFERENCE[1]]:
+            check_settings(BakeSettings(output=output, side=side, width=w, height=h, samples=n))
+    rows = []
+    ref_p, ref_n = REFERENCE
+    for (w, h) in sizes:
+        def bake(precision, n, alt):
+            ctx = context.replace(alternative=alt, alternatives={})
+            st = BakeSettings(output=output, side=side, width=w, height=h, samples=n, precision=precision)
+            if progress:
+                progress(f"{w}x{h} {precision} {n} sample{'s' if n != 1 else ''} path {alt}")
+            if memory == "inline":
+                return _traced(material, st, ctx)
+            px, secs = _timed(material, st, ctx, repeat)
+            peak = _traced(material, st, ctx)[2] if memory == "separate" else None
+            return px, secs, peak
+
+        ref, secs, peak = bake(ref_p, ref_n, alternatives[0])
+        for alt in alternatives:
+            for precision in precisions:
+                for n in samples:
+                    if (precision, n, alt) == (ref_p, ref_n, alternatives[0]):
+                        continue
+                    px, s2, p2 = bake(precision, n, alt)
+                    err, psnr = compare(px, ref)
+                    rows.append(Row(w, h, precision, n, alt, s2, p2, err, psnr))
+        rows.append(Row(w, h, ref_p, ref_n, alternatives[0], secs, peak, 0.0, math.inf, reference=True))
+    return Bench(material.name, output, side, tuple(alternatives), tuple(rows), memory)
+
+
+# --------------------------------------------------------------------------- reports
+
+
+def _num(x: Optional[float]):
+    """A JSON-able number: non-finite values as the strings "inf", "-inf", "nan"."""
+    if x is None or (isinstance(x, float) and math.isfinite(x)) or isinstance(x, int):
+        return x
+    return "nan" if x != x else ("inf" if x > 0 else "-inf")
+
+
+def to_json(bench: Bench, file: Optional[str] = None) -> dict:
+    rows = []
+    for r in bench.rows:
+        d = asdict(r)
+        d["points"] = r.points
+        for k in ("seconds", "peak_mib", "max_abs_error", "psnr_db"):
+            d[k] = _num(d[k])
+        rows.append(d)
+    return {
+        "format": "matc-bench", "version": 1, "file": file, "material": bench.material,
+        "output": bench.output, "side": bench.side, "alternatives": list(bench.alternatives),
+        "reference": {"precision": REFERENCE[0], "samples": REFERENCE[1], "alternative": bench.alternatives[0]},
+        "memory": bench.memory,
+        "memory_unit": "MiB, tracemalloc peak above the start of the bake",
+        "rows": rows,
+    }
+
+
+def _fmt_err(x: float) -> str:
+    if x == 0:
+        return "0"
+    return f"{x:.2e}" if math.isfinite(x) else str(x)
+
+
+def _fmt_psnr(x: float) -> str:
+    return f"{x:.1f}" if math.isfinite(x) else str(x)
+
+
+def format_table(bench: Bench, file: Optional[str] = None) -> str:
+    """The human table: one line per bake, the reference last in each size."""
+    head = (f"matc bench: {bench.material} ({bench.output}, {bench.side})"
+            + (f" from {file}" if file else "")
+            + f"; reference: {REFERENCE[0]}, {REFERENCE[1]} samples, path {bench.alternatives[0]}\n")
+    cols = ("size", "path", "precision", "samples", "time ms", "Mpt/s", "peak MiB", "max abs err", "PSNR dB")
+    lines = [cols]
+    for r in bench.rows:
+        rate = r.points / r.seconds / 1e6 if r.seconds > 0 else math.inf
+        lines.append((f"{r.width}x{r.height}", r.alternative, r.precision, str(r.samples),
+                      f"{r.seconds * 1e3:.1f}", f"{rate:.1f}",
+                      "-" if r.peak_mib is None else f"{r.peak_mib:.1f}",
+                      _fmt_err(r.max_abs_error), _fmt_psnr(r.psnr_db) + ("  (reference)" if r.reference else "")))
+    widths = [max(len(l[i]) for l in lines) for i in range(len(cols) - 1)]
+    out = [head]
+    for l in lines:
+        cells = [c.ljust(widths[i]) if i < 3 else c.rjust(widths[i]) for i, c in enumerate(l[:-1])]
+        out.append("  ".join(cells) + "  " + l[-1] + "\n")
+    return "".join(out)

@@ -1,0 +1,92 @@
+"""matc bench: the speed/accuracy trade of baking a material, as a table or JSON."""
+from __future__ import annotations
+
+import json
+import sys
+
+import click
+
+from .common import INPUT_KINDS, color_option, show
+from .preview_cmd import build_context, context_options, exit_for, load_material
+
+
+def _ints(text: str, what: str) -> list[int]:
+    try:
+        vals = [int(p) for p in text.split(",") if p.strip()]
+    except ValueError:
+        raise click.BadParameter(f"'{text}' is not a comma-separated list of integers", param_hint=what)
+    if not vals:
+        raise click.BadParameter("give at least one value", param_hint=what)
+    return vals
+
+
+@click.command("bench")
+@click.argument("file", type=click.Path(allow_dash=True))
+@click.option("-m", "--material", help="Which material of FILE (needed when it has several).")
+@click.option("--output", "label", default="color", show_default=True, help="Output label to bake.")
+@click.option("--side", type=click.Choice(["front", "back"]), default="front", show_default=True)
+@click.option("--sizes", default="64,128", show_default=True,
+              help="Bake sizes (square, pixels), comma-separated.")
+@click.option("--samples", "samples_", default="1,4,16", show_default=True,
+              help="Samples per pixel to try (squares), comma-separated.")
+@click.option("--precision", "precisions", type=click.Choice(["float32", "float64"]), multiple=True,
+              help="Only this precision (repeatable; default both).")
+@click.option("--repeat", type=click.IntRange(1, 100), default=1, show_default=True,
+              help="Time each bake this many times and keep the fastest.")
+@click.option("--memory", type=click.Choice(["separate", "inline", "off"]), default="separate",
+              show_default=True,
+              help="Peak memory from an extra traced run (separate), from the timed run (inline), or not at all.")
+@click.option("--quick", is_flag=True,
+              help="A small grid: size 64, 1 and 4 samples, memory traced inline.")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON (format matc-bench, version 1) instead of a table.")
+@context_options
+@click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True)
+@color_option
+def command(file, material, label, side, sizes, samples_, precisions, repeat, memory, quick, as_json, scene,
+            layers, bitmaps, lights, environment, time_, input_format, color):
+    """Bake FILE's material at a grid of settings (precision, samples per pixel,
+    alternative path, size) and report, per bake, wall time, peak memory, and
+    max abs error and PSNR against a float64 64-sample reference.
+
+    Exit status: 0 measured, 1 the material has errors or reads what the
+    context lacks, 2 usage or I/O trouble.
+    """
+    from ..diagnostics import MatcError
+    size_list = _ints(sizes, "--sizes")
+    sample_list = _ints(samples_, "--samples")
+    if quick:
+        size_list, sample_list, memory = [64], [1, 4], "inline"
+    try:
+        from ..scene import load_scene
+        sc = load_scene(scene) if scene else None
+        mat = load_material(file, material, input_format, sc, color, "bench")
+        ctx = build_context(sc, layers, bitmaps, lights, environment, time_)
+        from ..benchmark import PRECISIONS, format_table, run_bench, to_json
+        from ..evaluate import check_context
+        missing = check_context(mat, label, side, ctx)
+        if missing:
+            show(missing, color)
+            raise SystemExit(exit_for(missing))
+        tty = sys.stderr.isatty()
+
+        def progress(text):
+            if tty:
+                sys.stderr.write(f"\r\033[Kbench {mat.name}: {text}")
+                sys.stderr.flush()
+
+        try:
+            bench = run_bench(mat, ctx, output=label, side=side, sizes=size_list, samples=sample_list,
+                              precisions=list(precisions) or list(PRECISIONS), repeat=repeat, memory=memory,
+                              progress=progress)
+        finally:
+            if tty:
+                sys.stderr.write("\r\033[K")
+                sys.stderr.flush()
+    except MatcError as e:
+        show(list(e.diagnostics), color)
+        raise SystemExit(exit_for(e.diagnostics))
+    name = None if file == "-" else file
+    if as_json:
+        click.echo(json.dumps(to_json(bench, name), indent=2, allow_nan=False))
+    else:
+        click.echo(format_table(bench, name), nl=False)
