@@ -472,7 +472,7 @@ class _Decompiler:
                 args.append(CANONICAL_WORDS["ramp_channel"][f.channel])
             if f.type != ir.RampType.LINEAR:
                 args.append(CANONICAL_WORDS["ramp_type"][f.type])
-            pts = " ".join(f"{number_text(p.pos)}: {color_text(p.rgb, False)}" for p in f.points)
+            pts = " ".join(f"{_ramp_pos(p.pos)}: {_ramp_color(p.rgb)}" for p in f.points)
             return _call("ramp", args) + (f" {{ {pts} }}" if pts else " {}"), _ATOM
         if t == T.ANIMATION:
             return _call("animation", [self.string(i, f.label)]), _ATOM
@@ -490,6 +490,19 @@ class _Decompiler:
             return "-" + text, _UNARY
         op, lv = _OPS[f.type]
         return f"{self.ref(i, 'data_a', lv)} {op} {self.ref(i, 'data_b', lv + 1)}", lv
+
+
+def _ramp_pos(v: float) -> str:
+    # Points follow each other without a separator: "0.5 -0.25: ..." would read
+    # as the subtraction 0.5 - 0.25, so a negative position is parenthesised.
+    t = number_text(v)
+    return f"({t})" if t.startswith("-") else t
+
+
+def _ramp_color(rgb) -> str:
+    # ...and a colour ending in a name ("nan") before "(" would read as a call.
+    t = color_text(rgb, False)
+    return f"({t})" if t[-1].isalpha() else t
 
 
 def _call(name: str, args: list) -> str:

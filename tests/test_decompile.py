@@ -1,0 +1,236 @@
+"""Decompiling graphs to source: the source compiles back to the same graph."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from matc import ir
+from matc.decompile import (color_text, decompile, decompile_material, number_text, same_graph)
+from matc.format import format_source
+from matc.frontend.loader import load_source
+from matc.passes import run_pipeline
+from strategies import materials
+
+
+def recompile(text: str) -> list[ir.Material]:
+    loaded = load_source(text, "<decompiled>")
+    assert [d for d in loaded.diagnostics if d.code.startswith("E1")] == [], (text, loaded.diagnostics)
+    return loaded.materials
+
+
+def round_trip(m: ir.Material) -> tuple[str, ir.Material]:
+    d = decompile([m])
+    assert d.diagnostics == [], d.diagnostics
+    (back,) = recompile(d.text)
+    back2, _ = run_pipeline(back, optimise=False)
+    return d.text, back2
+
+
+# --------------------------------------------------------------------------- same_graph itself
+
+
+def _m(frags):
+    return ir.Material("m", frags)
+
+
+def test_same_graph_renumbering_and_differences():
+    a = _m({1: ir.Color(0.5, 0.5, 0.5), 2: ir.Output("color", 1, None)})
+    b = _m({7: ir.Output("color", 3, None), 3: ir.Color(0.5, 0.5, 0.5)})
+    assert same_graph(a, b)
+    assert not same_graph(a, _m({1: ir.Color(0.5, 0.5, 0.5), 2: ir.Output("color", None, 1)}))
+    assert not same_graph(a, _m({1: ir.Color(-0.0, 0.5, 0.5), 2: ir.Output("color", 1, None)}))
+    nan = _m({1: ir.Color(math.nan, 0, 0), 2: ir.Output("color", 1, None)})
+    assert same_graph(nan, nan)
+
+
+def test_same_graph_sharing_is_not_duplication():
+    # Two users of one colour versus two users of two equal colours (the second graph
+    # keeps an unused third colour so that the counts match).
+    c = ir.Color(1.0, 1.0, 1.0)
+    shared = _m({1: c, 2: c, 3: ir.Blender(ir.BlendType.ADD, 1, 1), 4: ir.Blender(ir.BlendType.ADD, 2, 2),
+                 5: ir.Output("color", 3, 4)})
+    crossed = _m({1: c, 2: c, 3: ir.Blender(ir.BlendType.ADD, 1, 2), 4: ir.Blender(ir.BlendType.ADD, 1, 2),
+                  5: ir.Output("color", 3, 4)})
+    assert not same_graph(shared, crossed)
+    assert same_graph(shared, shared)
+
+
+# --------------------------------------------------------------------------- literals
+
+
+@pytest.mark.parametrize("v", [0.0, -0.0, 0.5, -0.5, 1e-300, 5e-324, -5e-324, 1.7976931348623157e308,
+                               math.inf, -math.inf, math.nan, 1 / 3, 0.1, 1e16, 123456789.0])
+def test_numbers_round_trip_exactly(v):
+    m = _m({1: ir.Color(v, v, v), 2: ir.Clamp(True, v, -v, v, 1), 3: ir.Output("color", 2, None)})
+    text, back = round_trip(m)
+    assert same_graph(m, back), text
+
+
+def test_colour_literals():
+    assert color_text((1.0, 0.0, 0.0), True) == "#ff0000"
+    assert color_text((0.5, 0.5, 0.5), True) == "0.5"
+    assert color_text((-math.inf,) * 3, True) == "rgb(-inf, -inf, -inf)"
+    assert color_text((-math.inf,) * 3, False) == "-inf"
+    assert color_text((0.1, 0.2, 0.3), True) == "rgb(0.1, 0.2, 0.3)"
+    assert color_text((-0.0, 0.0, 0.0), True) == "rgb(-0.0, 0.0, 0.0)"   # -0.0 is not #00...
+    assert number_text(-0.0) == "-0.0"
+
+
+# --------------------------------------------------------------------------- idioms
+
+
+def _text_of(frags) -> str:
+    text, diags = decompile_material(_m(frags))
+    assert diags == []
+    return text
+
+
+def test_idioms_operators_unary_minus_clamp_mix():
+    L = ir.Light(ir.LightType.DIRECT_AND_AMBIENT)
+    frags = {1: L, 2: ir.Color(-1.0, -1.0, -1.0), 3: ir.Blender(ir.BlendType.MULTIPLY, 1, 2),
+             4: ir.Clamp(True, 1.0, 1.0, 1.0, 3), 5: ir.Clamp(False, 0.0, 0.0, 0.0, 4),
+             6: ir.Color(0.25, 0.25, 0.25), 7: ir.View(), 8: ir.Color(0.5, 0.5, 0.5),
+             9: ir.Blender(ir.BlendType.FADE, 6, 7, 8), 10: ir.Blender(ir.BlendType.ADD, 5, 9),
+             11: ir.Output("color", 10, None)}
+    text = _text_of(frags)
+    assert "output color(front: clamp(-light(), 0.0, 1.0) + mix(view(), 0.25, 0.5))" in text
+    (back,) = recompile(text)
+    assert same_graph(_m(frags), back)
+
+
+def test_negated_literal_stays_a_blender():
+    frags = {1: ir.Color(0.5, 0.5, 0.5), 2: ir.Color(-1.0, -1.0, -1.0),
+             3: ir.Blender(ir.BlendType.MULTIPLY, 1, 2), 4: ir.Output("color", 3, None)}
+    text = _text_of(frags)
+    assert "0.5 * -1.0" in text
+    (back,) = recompile(text)
+    assert same_graph(_m(frags), back)
+
+
+def test_shared_dead_and_cyclic_fragments_get_bindings():
+    frags = {1: ir.Geometry("map_u", "map_v", ""), 2: ir.Noise(ir.NoiseType.POINT_ZERO_TO_ONE, 1),
+             3: ir.Texture(4, "color_r", "color_g", "color_b", True, 1),
+             4: ir.Blender(ir.BlendType.MULTIPLY, 2, 3), 5: ir.Output("color", 4, None),
+             6: ir.Reflection(0.25),                                    # dead
+             7: ir.Blender(ir.BlendType.ADD, 8, 8), 8: ir.Blender(ir.BlendType.SUBTRACT, 7, 7)}  # cycle
+    text = _text_of(frags)
+    assert 'uv = geometry("map_u", "map_v")' in text
+    assert "noise(point, uv) * texture(4, uv)" in text
+    assert "refl = reflection(0.25)" in text
+    (back,) = recompile(text)
+    assert same_graph(_m(frags), back)
+
+
+def test_ramp_matrix_volume_light_and_names():
+    pts = (ir.RampPoint(0.0, 0.0, 0.0, 0.0), ir.RampPoint(0.5, 1.0, 0.5, 0.25), ir.RampPoint(1.0, 1, 1, 1))
+    frags = {1: ir.View(), 2: ir.Ramp(ir.RampType.SMOOTH, ir.RampChannel.BLUE, 1, pts),
+             3: ir.Matrix(tuple(float(i) for i in range(16)), 2),
+             4: ir.Volume(0.5, 0.1, 0.2, 0.3), 5: ir.Light(ir.LightType.BACK_AMBIENT, 0.5, 12, "a\"b", "c\\", ""),
+             6: ir.Blender(ir.BlendType.DIVIDE, 3, 4), 7: ir.Blender(ir.BlendType.SUBTRACT, 6, 5),
+             8: ir.Animation("pulse"), 9: ir.Alternative(7, 8), 10: ir.Output("displacement", 9, 9)}
+    text = _text_of(frags)
+    assert "ramp(view(), blue, smooth) {" in text
+    assert "0.5: rgb(1.0, 0.5, 0.25)" in text
+    assert 'light(back_ambient, normal_falloff: 0.5, brdf: 12, brdf_r: "a\\"b", brdf_g: "c\\\\")' in text
+    assert "output displacement(front: choice, back: choice)" in text
+    (back,) = recompile(text)
+    assert same_graph(_m(frags), back)
+
+
+def test_binding_names_come_from_fragment_names_when_usable():
+    c = ir.Color(0.5, 0.5, 0.5, name="base")
+    frags = {1: c, 2: ir.Blender(ir.BlendType.ADD, 1, 1), 3: ir.Output("color", 2, None)}
+    text = _text_of(frags)
+    assert "base = 0.5" in text and "front: base + base" in text
+
+
+def test_deep_chains_get_intermediate_bindings():
+    frags = {0: ir.View()}
+    for i in range(1, 40):
+        frags[i] = ir.Blender(ir.BlendType.ADD, i - 1, None) if False else ir.Clamp(True, 1.0, 1.0, 1.0, i - 1)
+    frags[40] = ir.Output("color", 39, None)
+    text = _text_of(frags)
+    assert max(len(line) for line in text.splitlines()) <= 100
+    (back,) = recompile(text)
+    assert same_graph(_m(frags), back)
+
+
+def test_inexpressible_graphs_are_approximated_with_w620():
+    frags = {1: ir.Blender(ir.BlendType.ADD, None, 2, 3), 2: ir.Color(1, 1, 1), 3: ir.View(),
+             4: ir.Output("my label", 1, 5), 5: ir.Output("color", None, None),
+             6: ir.Geometry("a\nb", "", "")}
+    text, diags = decompile_material(_m(frags))
+    assert {d.code for d in diags} == {"W620"}
+    msgs = " | ".join(d.message for d in diags)
+    assert "no data_a link" in msgs and "control" in msgs and "links to an output" in msgs
+    assert "label" in msgs and "line break" in msgs
+    (back,) = recompile(text)   # still compiles
+    assert len(back.fragments) >= 5
+
+
+def test_decompiled_text_is_canonical():
+    frags = {1: ir.Color(0.1, 0.2, 0.3), 2: ir.Output("color", 1, None)}
+    d = decompile([_m(frags), _m(frags)], title="two materials")
+    assert format_source(d.text) == d.text
+    assert "material m {" in d.text and "material m_2 {" in d.text
+
+
+# --------------------------------------------------------------------------- random graphs
+
+
+def _repair(m: ir.Material) -> ir.Material:
+    """Make a random graph one the language can write: required links present,
+    no link to an output, no control on non-fade blenders, labels that are
+    names, strings without line breaks."""
+    frags = dict(m.fragments)
+    fresh = max(frags) + 1
+    outputs = {i for i, f in frags.items() if isinstance(f, ir.Output)}
+    new = {}
+    for i, f in frags.items():
+        changes = {}
+        for name in ir.ref_fields(f):
+            r = getattr(f, name)
+            if r in outputs:
+                r = None
+                changes[name] = None
+            required = name in ("data", "mapping", "data_a", "data_b", "alt_a", "alt_b") or (
+                name == "control" and f.type == ir.BlendType.FADE)
+            if isinstance(f, ir.Output):
+                required = False
+            if isinstance(f, ir.Blender) and name == "control" and f.type != ir.BlendType.FADE:
+                changes[name] = None
+                continue
+            if r is None and required:
+                new[fresh] = ir.Color(0.25, 0.5, 1.0)
+                changes[name] = fresh
+                fresh += 1
+        for wf in ir.wire_fields(f):
+            v = getattr(f, wf.name)
+            if wf.kind == ir.NAME and ("\n" in v or "\r" in v):
+                changes[wf.name] = v.replace("\n", " ").replace("\r", " ")
+        if isinstance(f, ir.Output) and not (f.label.isidentifier() and f.label.isascii()):
+            changes["label"] = "color"
+        new[i] = dataclasses.replace(f, **changes) if changes else f
+    return dataclasses.replace(m, fragments=new)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(materials(max_fragments=14).map(_repair))
+def test_random_graphs_round_trip(m):
+    text, back = round_trip(m)
+    assert same_graph(m, back), text
+    assert format_source(text) == text
+
+
+@settings(max_examples=60, deadline=None)
+@given(materials(max_fragments=10))
+def test_any_graph_decompiles_to_source_that_parses(m):
+    d = decompile([m])
+    loaded = load_source(d.text, "<decompiled>")
+    assert not [x for x in loaded.diagnostics if x.code in ("E100", "E101", "E102", "E104", "E106", "E107")]
+    assert all(x.code == "W620" for x in d.diagnostics)
+    if not d.diagnostics:
+        assert same_graph(m, loaded.materials[0])
