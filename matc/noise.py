@@ -17,7 +17,7 @@ Results:
 * ``perlin(x, y, z)``: Ken Perlin's improved noise (2002): his permutation,
   his 16 gradients (12 cube edges, 4 repeated), quintic fade 6t^5-15t^4+10t^3,
   trilinear blend of the 8 corner dot products; then clamped to [-1, 1]
-  (the unclamped value stays within about +-1.04, so the clamp is what
+  (unclamped, gradient noise comes close to or slightly past +-1, so the clamp is what
   *guarantees* the documented range).  0 at every lattice point.
 * ``point(x, y, z)``: one feature point per unit cell, jittered inside it by
   three permutation look-ups; the result is the value (in [0, 1]) of the
