@@ -99,6 +99,8 @@ def compare(got: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
         mse = float(np.mean(d * d)) if d.size else 0.0
     if mse == 0.0:
         return worst, math.inf
+    if not math.isfinite(mse):      # an infinite (or overflowing) error: no signal survives
+        return worst, -math.inf
     return worst, 10.0 * math.log10(1.0 / mse)
 
 
