@@ -35,6 +35,7 @@ from .diagnostics import MatcError, diag
 from .frontend import ast as A
 
 WIDTH = 100
+MATRIX_ITEMS = 16
 INDENT = "    "
 
 
@@ -398,8 +399,8 @@ class _Layout:
             return acc
         if isinstance(e, A.ListExpr):
             key = ("list", id(e))
-            if key in self.forced:
-                return None
+            if key in self.forced or len(e.items) == MATRIX_ITEMS:
+                return None     # a matrix is always written as four rows
             items = [self.flat(x) for x in e.items]
             return None if any(i is None for i in items) else "[" + ", ".join(items) + "]"
         if isinstance(e, A.Call):
@@ -454,6 +455,9 @@ class _Layout:
                     return one
         if not args and key not in self.header and not self.footer.get(key):
             return "()"
+        hug = self.hug(key, args, ind, col)
+        if hug is not None:
+            return hug
         inner = ind + INDENT
         out = ["(" + self.header_text(key)]
         for k, a in enumerate(args):
@@ -465,13 +469,29 @@ class _Layout:
         out.append(ind + ")")
         return "\n".join(out)
 
+    def hug(self, key, args, ind: str, col: int) -> Optional[str]:
+        """``f(a, [`` rows ``])``: a call whose last argument is a list, with
+        everything else on the first line."""
+        last = args[-1]
+        if key in self.forced or not isinstance(last.value, A.ListExpr) \
+                or self.box[id(last)].leading or self.box[id(last)].trailing:
+            return None
+        head = [self.arg_flat(a) for a in args[:-1]]
+        if any(h is None for h in head):
+            return None
+        kw = f"{last.keyword}: " if last.keyword else ""
+        first = "(" + "".join(h + ", " for h in head) + kw + "["
+        if col + len(first) > WIDTH:
+            return None
+        return first + self.list_text(last.value, ind)[1:] + ")"
+
     def list_text(self, e: A.ListExpr, ind: str) -> str:
         key = ("list", id(e))
         inner = ind + INDENT
         out = ["[" + self.header_text(key)]
         has_comments = any(self.box[id(x)].leading or self.box[id(x)].trailing for x in e.items)
         flat = [self.flat(x) for x in e.items]
-        if len(e.items) == 16 and not has_comments and all(f is not None for f in flat):
+        if len(e.items) == MATRIX_ITEMS and not has_comments and all(f is not None for f in flat):
             for r in range(4):
                 out.append(inner + ", ".join(flat[4 * r:4 * r + 4]) + ",")
         else:

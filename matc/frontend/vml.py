@@ -43,6 +43,7 @@ class Element:
     parts: list = field(default_factory=list)   # character data
     closed: bool = False
     text_line: int = 0            # where the character data starts
+    end_line: int = 0             # the line of the end tag
 
     @property
     def text(self) -> str:
@@ -83,7 +84,9 @@ def _parse_xml(data: bytes, file: str, diags: list) -> tuple[Optional[Element], 
         stack.append(el)
 
     def end(tag):
-        stack.pop().closed = True
+        el = stack.pop()
+        el.closed = True
+        el.end_line = p.CurrentLineNumber
 
     def chars(text):
         if stack:
@@ -166,13 +169,21 @@ class Bitmap:
 # --------------------------------------------------------------------------- results
 
 
+@dataclass(frozen=True)
+class Origin:
+    node: str                 # the VML node id, e.g. "n3"
+    name: str                 # its name attribute
+    line: int                 # first and last line of the node-material element
+    end_line: int
+
+
 @dataclass
 class VmlResult:
     materials: list = field(default_factory=list)      # ir.Material
     diagnostics: list = field(default_factory=list)
     bitmaps: dict = field(default_factory=dict)        # node id -> Bitmap
-    #: per material name: the VML node id it came from ("n3"), for comments in imported source
-    origins: dict = field(default_factory=dict)
+    #: per material (same order): where in the file it came from
+    origins: list = field(default_factory=list)
     text: str = ""
 
 
@@ -372,7 +383,8 @@ class _Reader:
                           [Note("the first is here", self.sp(names[m.name]))])
             names.setdefault(m.name, n)
             self.res.materials.append(m)
-            self.res.origins.setdefault(m.name, n.attrs.get("id", ""))
+            self.res.origins.append(Origin(n.attrs.get("id", ""), n.attrs.get("name", ""), n.line,
+                                           n.end_line or n.line))
         if not mats:
             self.warn("W612", f"{self.file} has no material node", root)
 

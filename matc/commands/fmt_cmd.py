@@ -1,0 +1,90 @@
+"""matc fmt: rewrite matc source in the canonical layout."""
+from __future__ import annotations
+
+import difflib
+import os
+import sys
+from pathlib import Path
+
+import click
+
+from ..diagnostics import MatcError, diag
+from .common import color_option, show
+
+
+@click.command("fmt")
+@click.argument("files", nargs=-1, required=True, type=click.Path(allow_dash=True))
+@click.option("--check", is_flag=True, help="Change nothing; list the files that would change and exit 1 if any.")
+@click.option("--diff", "show_diff", is_flag=True, help="Change nothing; print a unified diff of what would change.")
+@color_option
+def command(files, check, show_diff, color):
+    """Lay out FILEs in the one canonical layout of the matc language, in place
+    (atomically); "-" formats standard input to standard output.  Comments are
+    kept, the compiled graph never changes, and formatting twice changes
+    nothing more.  A file with syntax errors is left as it is.
+
+    Exit status: 0 done (or, with --check, nothing would change), 1 a file has
+    syntax errors (or, with --check, would change), 2 usage or I/O trouble.
+    """
+    from ..format import format_source
+
+    changed, failed, trouble = [], False, False
+    for path in files:
+        name = "<stdin>" if path == "-" else path
+        try:
+            raw = sys.stdin.buffer.read() if path == "-" else Path(path).read_bytes()
+        except OSError as e:
+            show([diag("E112", f"cannot read {path}: {e.strerror or e}")], color)
+            trouble = True
+            continue
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as e:
+            show([diag("E112", f"{name} is not UTF-8 text (byte 0x{raw[e.start]:02x})")], color)
+            failed = True
+            continue
+        from ..report import remember_source
+        remember_source(name, text)
+        try:
+            new = format_source(text, name)
+        except MatcError as e:
+            show(list(e.diagnostics), color)
+            failed = True
+            continue
+        if path == "-" and not (check or show_diff):
+            sys.stdout.write(new)
+            sys.stdout.flush()
+            continue
+        if new == text:
+            continue
+        changed.append(name)
+        if show_diff:
+            sys.stdout.writelines(difflib.unified_diff(text.splitlines(True), new.splitlines(True),
+                                                       f"{name}", f"{name} (formatted)"))
+        elif check:
+            click.echo(f"would reformat {name}")
+        else:
+            try:
+                _replace(path, new.encode("utf-8"))
+            except OSError as e:
+                show([diag("E900", f"cannot write {path}: {e.strerror or e}")], color)
+                trouble = True
+                continue
+            click.echo(f"reformatted {name}", err=True)
+    if trouble:
+        raise SystemExit(2)
+    if failed or (check and changed):
+        raise SystemExit(1)
+    raise SystemExit(0)
+
+
+def _replace(path: str, data: bytes) -> None:
+    """Write ``data`` over ``path`` atomically, keeping the file's permissions."""
+    from ..atomic import atomic_path
+    mode = os.stat(path).st_mode & 0o7777
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, mode)
