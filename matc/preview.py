@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Optional
@@ -310,6 +311,12 @@ def image_kind(path: str) -> str:
     raise MatcError([diag("E901", f"cannot tell the image format of '{path}': the preview must end in .png or .exr")])
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def write_image(pixels: np.ndarray, path: str, metadata: Optional[dict] = None) -> None:
     """Write (H, W, 3) linear ``pixels`` to ``path`` (.png 8-bit sRGB, .exr half)
     atomically; only ``metadata`` and the matc version go into the file."""
@@ -338,6 +345,7 @@ def write_image(pixels: np.ndarray, path: str, metadata: Optional[dict] = None) 
             err = out.geterror()
             if not out.close() or not ok:
                 raise MatcError([diag("E900", f"cannot write {path}: {(err or out.geterror()).strip()}")])
+            os.chmod(tmp, 0o666 & ~_umask())     # mkstemp makes 0600; an image is for others to read
     except OSError as e:
         raise MatcError([diag("E900", f"cannot write {path}: {e.strerror or e}")])
 
