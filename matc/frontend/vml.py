@@ -801,5 +801,18 @@ class _Reader:
 
 
 def _hint(word: str, candidates) -> str:
-    close = difflib.get_close_matches(word, sorted(candidates), n=1, cutoff=0.75)
-    return f"; did you mean '{close[0]}'?" if close else ""
+    # Compare what differs: every fragment element starts "fragment-", every
+    # blend name "VN_M_BLEND_", and that shared prefix would make anything look close.
+    cands = sorted(candidates)
+    pre = _common_prefix(cands) if len(cands) > 1 else ""
+    if not word.startswith(pre):
+        pre = ""
+    tails = {c[len(pre):]: c for c in cands}
+    close = difflib.get_close_matches(word[len(pre):], sorted(tails), n=1, cutoff=0.75)
+    return f"; did you mean '{tails[close[0]]}'?" if close else ""
+
+
+def _common_prefix(words) -> str:
+    import os.path
+    pre = os.path.commonprefix(list(words))
+    return pre[:pre.rfind("_") + 1] if "_" in pre else pre[:pre.rfind("-") + 1]
