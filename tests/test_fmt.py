@@ -1,0 +1,186 @@
+"""matc fmt: one canonical layout, comments kept, idempotent, graph unchanged."""
+from __future__ import annotations
+
+import os
+import re
+import stat
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from matc import ir
+from matc.diagnostics import MatcError
+from matc.format import format_source
+from matc.frontend.loader import load_source
+from matc.frontend.parser import _parser
+
+ROOT = Path(__file__).resolve().parents[1]
+PROGRAMS = sorted((ROOT / "stdlib_materials").glob("*.mat")) + sorted((ROOT / "tests" / "golden").rglob("*.mat"))
+
+
+def graph_keys(text: str, path: str) -> list:
+    loaded = load_source(text, path)
+    return [(m.name, [(i, ir.fragment_key(f)) for i, f in m.fragments.items()]) for m in loaded.materials], \
+        sorted(d.code for d in loaded.diagnostics)
+
+
+@pytest.mark.parametrize("path", PROGRAMS, ids=lambda p: str(p.relative_to(ROOT)))
+def test_idempotent_and_graph_preserving(path):
+    text = path.read_text(encoding="utf-8")
+    once = format_source(text, str(path))
+    assert format_source(once, str(path)) == once
+    # Compiled with the real path, so that imports resolve the same way.
+    assert graph_keys(once, str(path)) == graph_keys(text, str(path))
+    comments = [c for c in re.findall(r"#[^\n]*", text) if not re.fullmatch(r"#[0-9a-fA-F]{6}", c)]
+    for c in comments:
+        assert c.rstrip() in once
+
+
+def test_canonical_layout():
+    src = """import "a.mat"
+import   "b.mat"
+fn sq( x ) = x*x
+material  m{a=mix( rgb(0.5,0.5,0.5) ,light( ) ,0.5)
+r = ramp(a, green) { 0: #000000 1: #ffffff }
+    output color(front:a, back : -r)}
+"""
+    assert format_source(src) == """import "a.mat"
+import "b.mat"
+
+fn sq(x) = x * x
+
+material m {
+    a = mix(rgb(0.5, 0.5, 0.5), light(), 0.5)
+    r = ramp(a, green) {
+        0: #000000
+        1: #ffffff
+    }
+    output color(front: a, back: -r)
+}
+"""
+
+
+def test_comments_own_line_trailing_inner_and_footer():
+    src = """# file header
+
+material m {  # body
+  # about a
+  a = f(x,  # first
+        y)
+  b = x +  # inside an operator chain
+     y
+
+
+  # footer of m
+}  # after m
+# end of file
+"""
+    out = format_source(src)
+    assert out == """# file header
+
+material m {  # body
+    # about a
+    a = f(
+        x,  # first
+        y,
+    )
+    # inside an operator chain
+    b = x + y
+
+    # footer of m
+}  # after m
+# end of file
+"""
+    assert format_source(out) == out
+
+
+def test_long_calls_break_and_matrices_are_rows():
+    long = "material m {\n a = mix(geometry(\"map_u\", \"map_v\", \"\"), texture(4, geometry(\"map_u\", \"map_v\")), " \
+           "noise(perlin, view()))\n b = matrix(a, [1,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,0,1])\n output color(front: b)\n}\n"
+    out = format_source(long)
+    assert "    a = mix(\n        geometry(\"map_u\", \"map_v\", \"\"),\n" in out
+    assert "    b = matrix(a, [\n        1, 0, 0, 0,\n        0, 1, 0, 0,\n" in out
+    assert all(len(line) <= 100 for line in out.splitlines())
+    assert format_source(out) == out
+
+
+def test_blank_lines_collapse_and_imports_group():
+    src = "import \"a.mat\"\n\n\n\nimport \"b.mat\"\nmaterial m {\n\n\n a = 1\n\n\n\n b = 2\n\n}\n\n\n\nmaterial n {}\n"
+    assert format_source(src) == ("import \"a.mat\"\n\nimport \"b.mat\"\n\nmaterial m {\n    a = 1\n\n    b = 2\n}\n\n"
+                                  "material n {}\n")
+
+
+def test_syntax_errors_are_refused():
+    with pytest.raises(MatcError) as e:
+        format_source("material m { a = }\n", "bad.mat")
+    assert e.value.diagnostics[0].code == "E100"
+
+
+def test_tokens_are_kept_as_written():
+    src = 'material m {\n    a = 1.50e0 + #ABCDEF + (2) + "x\\"y"\n}\n'
+    assert format_source(src) == src
+
+
+def test_deep_expressions_format():
+    src = "material m {\n    a = " + " + ".join(["1"] * 5000) + "\n    output color(front: a)\n}\n"
+    assert format_source(src) == src
+
+
+# --------------------------------------------------------------------------- layout independence
+
+
+def _tokens(text: str) -> list[str]:
+    return [str(t) for t in _parser().lex(text, dont_ignore=True) if t.type not in ("WS", "COMMENT")]
+
+
+_NO_COMMENTS = [p for p in PROGRAMS]
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.sampled_from(_NO_COMMENTS), st.randoms(use_true_random=False))
+def test_layout_of_the_input_does_not_matter(path, rnd):
+    """Without comments and blank lines, any spacing of the same tokens formats the same."""
+    toks = _tokens(path.read_text(encoding="utf-8"))
+    plain = " ".join(toks)
+    shuffled = "".join(t + rnd.choice([" ", "\n", "  ", "\n      ", " \n "]) for t in toks)
+    assert format_source(shuffled, str(path)) == format_source(plain, str(path))
+
+
+# --------------------------------------------------------------------------- the command
+
+
+def run(*args, input=None, cwd=None):
+    return subprocess.run([sys.executable, "-m", "matc", "fmt", *args], capture_output=True, text=True,
+                          input=input, cwd=cwd)
+
+
+def test_cli_in_place_check_diff_and_stdin(tmp_path):
+    good = tmp_path / "good.mat"
+    good.write_text("material g {}\n")
+    messy = tmp_path / "messy.mat"
+    messy.write_text("material  m {a=1\n output color(front:a)}\n")
+    os.chmod(messy, 0o640)
+    r = run("--check", str(good), str(messy))
+    assert r.returncode == 1 and f"would reformat {messy}" in r.stdout and str(good) not in r.stdout
+    assert messy.read_text().startswith("material  m")       # --check changes nothing
+    r = run("--diff", str(messy))
+    assert r.returncode == 0 and "+    a = 1" in r.stdout
+    r = run(str(good), str(messy))
+    assert r.returncode == 0, r.stderr
+    assert messy.read_text() == "material m {\n    a = 1\n    output color(front: a)\n}\n"
+    assert stat.S_IMODE(os.stat(messy).st_mode) == 0o640
+    assert run("--check", str(messy)).returncode == 0
+    r = run("-", input="material s {a=1}\n")
+    assert r.returncode == 0 and r.stdout == "material s {\n    a = 1\n}\n"
+
+
+def test_cli_syntax_error_leaves_the_file(tmp_path):
+    bad = tmp_path / "bad.mat"
+    bad.write_text("material m { a = }\n")
+    r = run(str(bad))
+    assert r.returncode == 1 and "E100" in r.stderr and "Traceback" not in r.stderr
+    assert bad.read_text() == "material m { a = }\n"
+    assert run(str(tmp_path / "missing.mat")).returncode == 2
