@@ -502,7 +502,7 @@ def _ramp_pos(v: float) -> str:
 def _ramp_color(rgb) -> str:
     # ...and a colour ending in a name ("nan") before "(" would read as a call.
     t = color_text(rgb, False)
-    return f"({t})" if t[-1].isalpha() else t
+    return f"({t})" if t.endswith(("nan", "inf")) else t
 
 
 def _call(name: str, args: list) -> str:

@@ -234,3 +234,84 @@ def test_any_graph_decompiles_to_source_that_parses(m):
     assert all(x.code == "W620" for x in d.diagnostics)
     if not d.diagnostics:
         assert same_graph(m, loaded.materials[0])
+
+
+# --------------------------------------------------------------------------- matc import
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLES = ROOT.parent / "shared" / "vml"
+GOLDEN = ROOT / "tests" / "golden" / "import"
+
+
+def matc(*args, cwd=None, input=None):
+    return subprocess.run([sys.executable, "-m", "matc", *args], capture_output=True, cwd=cwd, input=input)
+
+
+@pytest.mark.skipif(not SAMPLES.is_dir(), reason="shared/vml samples not present")
+@pytest.mark.parametrize("name", ["cylinder", "multimaterial", "sphere", "texturequad"])
+def test_import_samples_match_golden(name, tmp_path):
+    r = matc("import", str(SAMPLES / f"{name}.vml"), "-o", f"{name}.mat", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    got = (tmp_path / f"{name}.mat").read_text()
+    assert got == (GOLDEN / f"{name}.mat").read_text()
+    assert format_source(got) == got
+
+
+@pytest.mark.skipif(not SAMPLES.is_dir(), reason="shared/vml samples not present")
+def test_imported_texture_bakes_with_its_bitmap(tmp_path):
+    r = matc("import", str(SAMPLES / "texturequad.vml"), "-o", "tq.mat", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "tq.n4.exr").exists()
+    r = matc("bake", "tq.mat", "--bitmap", "4=tq.n4.exr", "--size", "8", "-o", "tq.exr", "-q", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    import numpy as np
+    import OpenImageIO as oiio
+    img = oiio.ImageInput.open(str(tmp_path / "tq.exr"))
+    px = np.asarray(img.read_image("float")).reshape(8, 8, -1)
+    img.close()
+    # The bitmap's four quadrants are red, green, blue and grey-ish: the bake shows them.
+    colours = {tuple(int(c > 0.5) for c in px[y, x, :3]) for y in (1, 6) for x in (1, 6)}
+    assert {(1, 0, 0), (0, 1, 0), (0, 0, 1)} <= colours
+
+
+def test_import_bytes_and_json_give_the_compiled_graph(tmp_path):
+    src = ROOT / "stdlib_materials" / "marble.mat"
+    if not src.exists():
+        pytest.skip("stdlib not present")
+    compiled = load_source(src.read_text(), str(src)).materials
+    for target, ext in (("bytes", "bin"), ("json", "json")):
+        out = tmp_path / f"m.{ext}"
+        r = matc("compile", "-O0", "-t", target, str(src), "-o", str(out))
+        assert r.returncode == 0, r.stderr
+        r = matc("import", str(out), "-o", str(tmp_path / f"back_{ext}.mat"))
+        assert r.returncode == 0, r.stderr
+        (back,) = load_source((tmp_path / f"back_{ext}.mat").read_text(), "b.mat").materials
+        assert same_graph(compiled[0], back)
+
+
+def test_import_messy_vml_still_writes_and_exits_1(tmp_path):
+    p = tmp_path / "m.vml"
+    p.write_text('<vml><node-material id="n1" name="x y"><fragments>'
+                 '<fragment-output id="f0"><label>color</label><front>f1</front></fragment-output>'
+                 '<fragment-blender id="f1"><type>VN_M_BLEND_ADD</type><data_a>f2</data_a><data_b>f5</data_b>'
+                 '</fragment-blender><fragment-color id="f2"><color>1 0 zero</color></fragment-color>'
+                 '</fragments></node-material></vml>')
+    r = matc("import", str(p), "-o", str(tmp_path / "m.mat"))
+    assert r.returncode == 1
+    text = (tmp_path / "m.mat").read_text()
+    assert "material x_y {" in text and "W606" in text and "E601" in text    # problems listed above it
+    assert b"W620" in r.stderr and b"Traceback" not in r.stderr
+    assert load_source(text, "m.mat").diagnostics == []
+
+
+def test_import_of_nothing_is_an_error(tmp_path):
+    p = tmp_path / "e.vml"
+    p.write_text("<vml/>")
+    r = matc("import", str(p))
+    assert r.returncode == 2 and b"no material" in r.stderr
+    r = matc("import", str(tmp_path / "missing.vml"))
+    assert r.returncode == 2

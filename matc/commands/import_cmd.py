@@ -93,8 +93,10 @@ def command(file, out, bitmap_dir, no_bitmaps, input_format, color):
                 headers[k].append(f"bitmap node n{n} \"{bm.name}\" ({bm.width}x{bm.height}, layers "
                                   f"{', '.join(bm.layers)}): bake with --bitmap {n}={images[n]}")
             else:
-                headers[k].append(f"bitmap node n{n} \"{bm.name}\" ({bm.width}x{bm.height}) is in {Path(name).name}; "
-                                  "matc import -o FILE.mat (or --bitmaps DIR) writes it as an image")
+                how = ("not written (--no-bitmaps)" if no_bitmaps
+                       else "matc import -o FILE.mat (or --bitmaps DIR) writes it as an image")
+                headers[k].append(f"bitmap node n{n} \"{bm.name}\" ({bm.width}x{bm.height}) is in "
+                                  f"{Path(name).name}; {how}")
 
     title = f"Imported from {Path(name).name} by matc import."
     result = decompile(materials, title=title, headers=headers)
