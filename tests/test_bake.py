@@ -1,7 +1,9 @@
 """Baking: bands, samples, EXR/PNG files and metadata, atomic writes, the CLI."""
 import hashlib
 import json
+import math
 import os
+from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
@@ -223,3 +225,33 @@ def test_cli_context_options(files):
     assert r.output == ""
     _, px = read(out)
     assert px.shape == (1, 1, 3) and px[0, 0].tolist() == [1.75, 1.5, 1.5]
+
+
+STDLIB = sorted(p for p in (Path(__file__).resolve().parent.parent / "stdlib_materials").glob("*.mat")
+                if p.name != "common.mat")
+
+
+@pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
+def test_every_stdlib_material_bakes_or_names_what_it_needs(path, tmp_path):
+    from matc.compiler import compile_paths
+    from matc.evaluate import check_context
+    res = compile_paths([str(path)])
+    assert res.program is not None
+    for m in res.program.materials:
+        for label in sorted({o.label for _, o in m.outputs()}):
+            missing = check_context(m, label, "front", BakeContext())
+            if missing:
+                assert all(d.code == "E700" and "--bitmap" in d.message for d in missing)
+                continue
+            px = bake_array(m, BakeSettings(output=label, width=8, height=8, samples=4))
+            assert px.shape[:2] == (8, 8) and not np.isnan(px).any()
+
+
+def test_a_nan_sample_makes_its_pixel_nan_and_constancy_sees_nan():
+    m = mat('material m { output color(geometry("map_u") / geometry("map_u") * 0 + rgb(0, 0, 0) / 0) }')
+    px = bake_array(m, BakeSettings(width=4, height=4, samples=4, precision="float64"))
+    assert np.isnan(px).all()
+    r = bake_to_file(m, BakeSettings(width=4, height=4), str(Path(os.environ.get("TMPDIR", "/tmp")) /
+                                                             f"nan-{os.getpid()}.exr"), )
+    assert r.constant is not None and all(math.isnan(c) for c in r.constant)
+    os.unlink(r.path)

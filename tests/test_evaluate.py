@@ -332,3 +332,16 @@ def test_noise_fragment_is_grey_and_in_range():
     assert v.min() >= 0 and v.max() <= 1 and v.std() > 0.05
     s = value('material m { output color(noise(point_signed, geometry("map_u") * 1e7)) }', F32, n=64)
     assert s.min() >= -1 and s.max() <= 1
+
+
+def test_transparency_total_internal_reflection_takes_the_mirror():
+    sky = BakeContext(environment=Environment("sky", zenith=(1.0, 1.0, 1.0), ground=(0.0, 0.0, 0.0)),
+                      view=(0.8, 0.0, 0.6))
+    # leaving a denser medium (ior 0.5) at 53 degrees: sin > ior, no refraction, the mirror sees the sky
+    v = value("material m { output color(transparency(ior: 0.5)) }", context=sky)[0, 0]
+    r = value("material m { output color(reflection()) }", context=sky)[0, 0]
+    assert v == r and math.isclose(v, 0.8)
+    # ior 1.5 bends the ray towards -N: it sees more ground than the straight ray would
+    bent = value("material m { output color(transparency(ior: 1.5)) }", context=sky)[0, 0]
+    straight = value("material m { output color(transparency(ior: 1)) }", context=sky)[0, 0]
+    assert bent < straight and math.isclose(straight, (1 - 0.6) / 2)
