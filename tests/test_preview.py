@@ -267,3 +267,19 @@ def test_cli_bad_output_extension_and_directory(tmp_path):
     assert r.returncode == 2 and "[E901]" in r.stderr
     r = run_cli("preview", str(STDLIB / "marble.mat"), "-o", str(tmp_path / "no" / "p.png"), "--size", "8")
     assert r.returncode == 2 and "[E900]" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_cli_scene_that_renders_only_the_front_gives_a_whole_sphere(tmp_path):
+    src = tmp_path / "s.mat"
+    src.write_text("material s { output color(front: #ff0000, back: #0000ff) }", encoding="utf-8")
+    scene = tmp_path / "scene.json"
+    scene.write_text('{"version": 1, "outputs": {"color": ["front"]}}', encoding="utf-8")
+    size = 32
+    r, c = world_to_pixel(0.4, 0.4, size)
+    both, front = tmp_path / "both.png", tmp_path / "front.png"
+    assert run_cli("preview", str(src), "-o", str(both), "--size", str(size), "--light", "none").returncode == 0
+    res = run_cli("preview", str(src), "--scene", str(scene), "-o", str(front), "--size", str(size))
+    assert res.returncode == 0, res.stderr
+    assert "[N704]" in res.stderr
+    assert read_png(both)[1][r, c].tolist() == [0, 0, 255]
+    assert read_png(front)[1][r, c].tolist() == [255, 0, 0]
