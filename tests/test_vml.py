@@ -338,3 +338,10 @@ def test_cli_lint_and_compile_accept_vml(tmp_path):
     r = subprocess.run([sys.executable, "-m", "matc", "lint", str(p)], capture_output=True, text=True)
     assert r.returncode == 1
     assert f"{p}:25:" in r.stdout and "Traceback" not in r.stdout + r.stderr
+
+
+def test_fields_without_an_ir_default_get_the_language_default():
+    res = load(mat('<fragment-light id="f1"/>\n<fragment-color id="f2"/>\n'))
+    fr = res.materials[0].fragments
+    assert fr[1].type == ir.LightType.DIRECT_AND_AMBIENT and fr[2].rgb == (0.0, 0.0, 0.0)
+    assert codes(res) == ["W605", "W605", "W605"]

@@ -326,6 +326,11 @@ _SPLIT_VEC3 = {("fragment-color", "color"): ("red", "green", "blue"),
 _FIELD_ALIASES = {("fragment-texture", "control"): "mapping", ("fragment-output", "type"): "label",
                   ("fragment-volume", "col"): "color", ("fragment-clamp", "limit"): "color"}
 
+# Fields the IR gives no default: the language's defaults (light() is direct
+# and ambient), black for colours.
+_NO_IR_DEFAULT = {ir.Color: {"red": 0.0, "green": 0.0, "blue": 0.0},
+                  ir.Light: {"type": ir.LightType.DIRECT_AND_AMBIENT}}
+
 _KNOWN_NODES = ("node-object", "node-geometry", "node-material", "node-bitmap", "node-curve",
                 "node-text", "node-audio")
 _ID = re.compile(r"[a-z](\d+)\Z")
@@ -540,13 +545,9 @@ class _Reader:
                 default = self.default(cls, s)
                 self.warn("W605", f"{el.tag} {el.attrs.get('id', '')} has no <{s.element}>; "
                                   f"using the default {default}", el)
-        if cls is ir.Color or cls is ir.Clamp:
-            for f in ("red", "green", "blue"):
-                values.setdefault(f, 0.0)
-        try:
-            frag = cls(**values, span=self.sp(el))
-        except TypeError:   # pragma: no cover - the table covers every required field
-            frag = cls(span=self.sp(el))
+        for f, v in _NO_IR_DEFAULT.get(cls, {}).items():
+            values.setdefault(f, v)
+        frag = cls(**values, span=self.sp(el))
         self.check_layers(el, frag)
         return frag
 
@@ -562,7 +563,7 @@ class _Reader:
         vals = []
         for name in s.fields:
             f = fs[name]
-            d = f.default if f.default is not dataclasses.MISSING else 0.0
+            d = f.default if f.default is not dataclasses.MISSING else _NO_IR_DEFAULT[cls][name]
             vals.append(d)
         if s.kind == "enum":
             return vals[0].name.lower()
