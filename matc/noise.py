@@ -125,12 +125,25 @@ def _lerp(t, a, b):
 
 
 def _prepare(x, y, z, dtype):
+    """Coordinates wrapped for the lattice, and where they are all finite (None:
+    everywhere).  A coordinate already inside (-PERIOD, PERIOD) is used as it is:
+    fmod would return it unchanged, so this is only a shortcut."""
     x, y, z = (np.asarray(c, dtype=dtype) for c in (x, y, z))
     x, y, z = np.broadcast_arrays(x, y, z)
-    finite = np.isfinite(x) & np.isfinite(y) & np.isfinite(z)
     zero = dtype.type(0)
-    x, y, z = (wrap(np.where(finite, c, zero)) for c in (x, y, z))
-    return x, y, z, finite
+    out, finite = [], None
+    for c in (x, y, z):
+        if c.size == 0 or np.abs(c).max() < PERIOD:    # NaN fails the test: slow path
+            out.append(c)
+            continue
+        f = np.isfinite(c)
+        finite = f if finite is None else finite & f
+        out.append(wrap(np.where(f, c, zero)))
+    return out[0], out[1], out[2], finite
+
+
+def _finish(value, finite, dtype):
+    return value if finite is None else np.where(finite, value, dtype.type(np.nan))
 
 
 def perlin(x, y, z, dtype=np.float64) -> np.ndarray:
@@ -161,8 +174,7 @@ def perlin(x, y, z, dtype=np.float64) -> np.ndarray:
         x2 = _lerp(u, corner(0, 0, 1), corner(1, 0, 1))
         x3 = _lerp(u, corner(0, 1, 1), corner(1, 1, 1))
         n = _lerp(w, _lerp(v, x0, x1), _lerp(v, x2, x3))
-        n = np.clip(n, -one, one)
-        return np.where(finite, n, dtype.type(np.nan))
+        return _finish(np.clip(n, -one, one), finite, dtype)
 
 
 def point(x, y, z, dtype=np.float64) -> np.ndarray:
@@ -185,8 +197,7 @@ def point(x, y, z, dtype=np.float64) -> np.ndarray:
                     closer = d < best
                     best = np.where(closer, d, best)
                     value = np.where(closer, cellv[h], value)
-        value = np.clip(value, dtype.type(0), dtype.type(1))
-        return np.where(finite, value, dtype.type(np.nan))
+        return _finish(np.clip(value, dtype.type(0), dtype.type(1)), finite, dtype)
 
 
 def noise_value(kind: int, x, y, z, dtype=np.float64) -> np.ndarray:
