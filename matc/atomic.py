@@ -17,6 +17,10 @@ def atomic_path(path: str, suffix: str = ""):
     directory = target.parent if str(target.parent) else Path(".")
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix or target.suffix, dir=directory)
     os.close(fd)
+    # mkstemp makes the file 0600; an output should get the mode any new file gets.
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
     try:
         yield tmp
         os.replace(tmp, target)

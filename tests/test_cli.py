@@ -533,3 +533,13 @@ def test_lint_and_compile_do_not_import_numpy_or_oiio(args):
                 if line.startswith("import time:")}
     assert "numpy" not in imported and "OpenImageIO" not in imported
     assert "lark" in imported           # the check sees real imports
+
+
+def test_atomic_output_gets_the_usual_file_mode(tmp_path):
+    import os
+    from matc.atomic import write_atomic
+    out = tmp_path / "o.bin"
+    write_atomic(str(out), b"x")
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (out.stat().st_mode & 0o777) == (0o666 & ~umask)
