@@ -172,3 +172,20 @@ def test_bake_with_a_scene(files):
     r = CliRunner().invoke(cli, ["bake", str(files / "m.mat"), "--scene", str(files / "ok.json"), "-o", str(out),
                                  "--output", "displacement"])
     assert r.exit_code == 1 and "E701" in r.output
+
+
+def test_bake_alternative_option_overrides_the_scene(files):
+    import numpy as np
+    import OpenImageIO as oiio
+    src = files / "alt.mat"
+    src.write_text("material m { output color(alternative(rgb(1, 1, 1), rgb(2, 2, 2))) }")
+    sc = files / "a.json"
+    sc.write_text(json.dumps({"alternative": "a"}))
+    out = files / "alt.exr"
+    r = CliRunner().invoke(cli, ["bake", str(src), "--scene", str(sc), "--alternative", "b", "--size", "1",
+                                 "--format", "float", "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    inp = oiio.ImageInput.open(str(out))
+    px = np.asarray(inp.read_image(0, 0, 0, 3, "float"))
+    inp.close()
+    assert px.reshape(-1).tolist() == [2.0, 2.0, 2.0]

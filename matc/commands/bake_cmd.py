@@ -93,6 +93,10 @@ def command(file, out, material, label, side, size, samples, precision, fmt, eng
         from .. import context as ctxmod
         from ..scene import load_scene
         sc = load_scene(scene) if scene else None
+        if sc is not None and alternative:
+            # the command line overrides the scene, also for the paths compile takes
+            import dataclasses
+            sc = dataclasses.replace(sc, alternative=alternative, alternatives={})
         res = compile_paths([file], kind=input_kind(input_format), materials=[material] if material else None,
                             scene=sc)
         show(res.diagnostics, color, min_level)
