@@ -472,6 +472,8 @@ class _Layout:
     def hug(self, key, args, ind: str, col: int) -> Optional[str]:
         """``f(a, [`` rows ``])``: a call whose last argument is a list, with
         everything else on the first line."""
+        if not args:
+            return None
         last = args[-1]
         if key in self.forced or not isinstance(last.value, A.ListExpr) \
                 or self.box[id(last)].leading or self.box[id(last)].trailing:
@@ -593,10 +595,16 @@ def _format(text: str, path: str) -> str:
     module, diags = parse(text, path)
     if diags or module is None:
         raise MatcError(diags or [diag("E100", f"{path} cannot be parsed")])
-    lay = _Layout(text, module)
-    lay.collect()
-    lay.attach()
-    result = lay.render()
+    try:
+        lay = _Layout(text, module)
+        lay.collect()
+        lay.attach()
+        result = lay.render()
+    except (KeyError, AssertionError, IndexError):
+        # The tree and the token stream disagree about where something is (the
+        # parser's contextual lexer splits what the plain lexer reads as one token).
+        raise MatcError([diag("E901", f"matc fmt cannot lay out {path}: its tokens are ambiguous "
+                                      "(is a keyword run together with a name?); the file is left as it is")])
     module2, diags2 = parse(result, path)
     same = (not diags2 and module2 is not None
             and _shape(module.items, []) == _shape(module2.items, [])

@@ -184,3 +184,27 @@ def test_cli_syntax_error_leaves_the_file(tmp_path):
     assert r.returncode == 1 and "E100" in r.stderr and "Traceback" not in r.stderr
     assert bad.read_text() == "material m { a = }\n"
     assert run(str(tmp_path / "missing.mat")).returncode == 2
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.sampled_from(PROGRAMS), st.randoms(use_true_random=False))
+def test_comments_anywhere_survive_and_formatting_is_idempotent(path, rnd):
+    """Comments dropped into random gaps between tokens: all kept, the tree and
+    the graph unchanged, and a second fmt changes nothing."""
+    text = path.read_text(encoding="utf-8")
+    toks = [t for t in _parser().lex(text, dont_ignore=True) if t.type not in ("WS",)]
+    out, n = [], 0
+    for t in toks:
+        if t.type == "COMMENT":
+            out.append(str(t) + "\n")
+            continue
+        if rnd.random() < 0.15:
+            n += 1
+            out.append(rnd.choice([f"  # c{n}\n", f"\n# c{n}\n", f"\n\n# c{n}\n\n"]))
+        out.append(str(t) + " ")
+    mangled = "".join(out)
+    once = format_source(mangled, str(path))
+    assert format_source(once, str(path)) == once
+    for k in range(1, n + 1):
+        assert re.search(rf"# c{k}$", once, re.M)
+    assert graph_keys(once, str(path)) == graph_keys(mangled, str(path))
