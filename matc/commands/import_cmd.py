@@ -131,22 +131,21 @@ def _verify(text, materials, notes, diags, same_graph):
 def _write_bitmaps(bitmaps, folder: str, stem: str, diags: list) -> dict:
     """Each bitmap as ``STEM.nID.exr`` (float, linear; channels R, G, B for
     color_r/g/b, other layers by their own names).  node id -> path."""
-    import numpy as np
     import OpenImageIO as oiio
     from ..atomic import atomic_path
     out = {}
-    Path(folder).mkdir(parents=True, exist_ok=True)
-    names = {"color_r": "R", "color_g": "G", "color_b": "B", "color_a": "A"}
+    try:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        diags.append(diag("E900", f"cannot create {folder}: {e.strerror or e}"))
+        return out
     for bm in bitmaps:
         if not bm.layers or bm.width == 0 or bm.height == 0:
             continue
-        layers = list(bm.layers)
-        order = sorted(layers, key=lambda n: ("color_r", "color_g", "color_b", "color_a").index(n)
-                       if n in names else 4)
-        px = np.stack([bm.as_array(n)[0] for n in order], axis=-1).astype(np.float32)
+        px, channels = bm.image(0)
         path = str(Path(folder) / f"{stem}.n{bm.node_id}.exr")
-        spec = oiio.ImageSpec(bm.width, bm.height, len(order), "float")
-        spec.channelnames = tuple(names.get(n, n) for n in order)
+        spec = oiio.ImageSpec(bm.width, bm.height, len(channels), "float")
+        spec.channelnames = channels
         spec.attribute("compression", "zip")
         spec.attribute("matc:source", f"VML bitmap node n{bm.node_id} {bm.name}")
         try:

@@ -159,6 +159,19 @@ class Bitmap:
     layers: dict              # name -> BitmapLayer, in file order
     span: Optional[Span] = None
 
+    #: image channel names for the conventional layer names (what matc's evaluator reads them as)
+    CHANNELS = {"color_r": "R", "color_g": "G", "color_b": "B", "color_a": "A"}
+
+    def image(self, z: int = 0):
+        """Slice ``z`` as an image: (pixels, channel names), pixels a float32
+        array of shape (height, width, layers), row y of the bitmap as row y;
+        color_r/g/b/a first as R, G, B, A, other layers under their own names."""
+        import numpy as np
+        conv = self.CHANNELS
+        order = sorted(self.layers, key=lambda n: list(conv).index(n) if n in conv else len(conv))
+        px = np.stack([self.as_array(n)[z] for n in order], axis=-1).astype(np.float32)
+        return px, tuple(conv.get(n, n) for n in order)
+
     def as_array(self, layer: str):
         """One layer, normalised, as a float64 array of shape (depth, height, width)."""
         import numpy as np
