@@ -154,6 +154,13 @@ def _bind_scene(shader, interface, material, context, dtype):
     from .evaluate import _Evaluator, _image, load_image
 
     ctx = gl_context()
+    # Every uniform's value, set explicitly: initialisers cannot hold NaN, and
+    # drivers need not keep the sign of a zero in them.
+    for u in interface["uniforms"] + interface.get("compute", {}).get("uniforms", []):
+        if u.get("value") is not None and u["name"] in shader:
+            v = u["value"]
+            shader[u["name"]].value = [tuple(x) for x in v] if u.get("array") else \
+                (tuple(v) if isinstance(v, list) else v)
     textures = []
     unit = 0
     for u in interface["uniforms"]:

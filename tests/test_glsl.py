@@ -230,7 +230,7 @@ def test_interface_lists_functions_and_is_json():
     assert itf["matc_glsl_interface"] == 1 and itf["form"] == "fragment"
     names = {(f["output"], f["side"]) for f in itf["functions"]}
     assert names == {("color", "front"), ("color", "back")}     # displacement is not drawn
-    assert [m["name"] for m in itf["surface"]["members"]][:3] == ["position", "normal", "view"]
+    assert [m["name"] for m in itf["surface"]["members"]][:4] == ["position", "normal", "eye", "view"]
     assert itf["fragment"]["output"]["name"] == "matc_frag_color"
 
 

@@ -32,7 +32,7 @@ from typing import Callable, Optional
 from ..diagnostics import MatcError, diag
 from ..ir import (Blender, BlendType, Clamp, Color, Fragment, FragmentType, Material, Matrix,
                   Output, Program, Ramp, RampType, refs)
-from ..semantics import BLEND_OPS, CLAMP_GLSL, matrix_rows
+from ..semantics import BLEND_OPS, CLAMP_GLSL, RULES, constant_value, matrix_rows
 
 VERSIONS = ("330", "450")
 FORMS = ("functions", "fragment", "compute", "points")
@@ -257,11 +257,21 @@ class _Emit:
                     state[i] = 2
                     out.append(i)
                 continue
-            if state.get(i):
+            if state.get(i) == 2:
                 continue
+            frag = self.m.fragments.get(i)
+            # The pipeline's checks make these impossible; an API caller gets a
+            # diagnostic, not a traceback.
+            if frag is None:
+                raise MatcError([diag("E206", f"link to fragment {i}, which does not exist")])
+            if isinstance(frag, Output):
+                raise MatcError([diag("E211", "a link to an output fragment", frag.span)])
             state[i] = 1
             stack.append((i, True))
-            for r in reversed(self.inputs(i, self.m.fragments[i])):
+            for r in reversed(self.inputs(i, frag)):
+                if state.get(r) == 1:
+                    raise MatcError([diag("E300", f"fragment {r} depends on itself",
+                                          self.m.fragments[r].span)])
                 if not state.get(r):
                     stack.append((r, False))
         return out
@@ -279,9 +289,20 @@ class _Emit:
         return list(refs(frag))
 
     def run(self, root: int) -> str:
+        # Fragments whose inputs are all unlinked (black) compute, in the
+        # evaluator, on Python floats, i.e. the folder's float64 arithmetic:
+        # write their value, as the folder would (at -O1 it already has).
+        unlinked: dict[int, tuple] = {}
         for i in self.order(root):
             frag = self.m.fragments[i]
             self.current = i
+            rule = RULES[frag.TYPE]
+            ins = self.inputs(i, frag)
+            if (frag.TYPE != FragmentType.COLOR and not rule.surface_dependent
+                    and rule.constant is not None and all(r in unlinked for r in ins)):
+                unlinked[i] = constant_value(frag, unlinked)
+                self.expr[i] = vec3_literal(unlinked[i])
+                continue
             self.expr[i] = EMITTERS[frag.TYPE](self, frag)
         return self.expr[root]
 
@@ -620,7 +641,7 @@ def _compute_main(members, functions, needs, context, side):
     normal, eye, view = bake_directions(context, side)
     lx, ly = LOCAL_SIZE
     uniforms = [("matc_bake_normal", normal), ("matc_bake_eye", eye), ("matc_bake_view", view)]
-    decls = "".join(f"uniform vec3 {n} = {vec3_literal(v)};\n" for n, v in uniforms)
+    decls = "".join(f"uniform vec3 {n} = {_const('vec3', v)};\n" for n, v in uniforms)
     src = f"""layout(local_size_x = {lx}, local_size_y = {ly}) in;
 layout(rgba32f, binding = 0) uniform writeonly image2D {_IMAGE};
 {decls}
@@ -649,7 +670,7 @@ void main()
 """
     info = {"local_size": [lx, ly, 1], "image": {"name": _IMAGE, "format": "rgba32f", "binding": 0,
                                                   "row0": "top"},
-            "uniforms": [{"name": n, "type": "vec3", "default": list(v)} for n, v in uniforms],
+            "uniforms": [{"name": n, "type": "vec3", "value": list(v)} for n, v in uniforms],
             "side": side, "function": sf.name}
     return src, info
 
@@ -988,6 +1009,54 @@ vec3 matc_sample(sampler2D img, float u, float v, bool filtered, ivec3 comps)
                 comps.z < 0 ? 0.0 : t[comps.z]);
 }}
 """),
+        "matc_trig": Helper(f"""\
+// atan2 and asin to about 2e-7 (Cephes' float kernels): GLSL's built-ins are
+// only required to be within a few 1e-3 and are, on some drivers, which moves
+// environment look-ups by a fraction of a texel.
+float matc_atan1(float x)       // |x| <= 1
+{{
+    MATC_PRECISE float r;
+    float off = 0.0;
+    MATC_PRECISE float y = x;
+    if (x > 0.41421356) {{
+        y = (x - 1.0) / (x + 1.0);
+        off = {float_literal(math.pi / 4)};
+    }}
+    MATC_PRECISE float z = y * y;
+    r = (((0.0805374449538 * z - 0.138776856032) * z + 0.199777106478) * z - 0.333329491539) * z * y + y;
+    return off + r;
+}}
+
+float matc_atan2(float y, float x)
+{{
+    float ax = abs(x), ay = abs(y);
+    if (ax == 0.0 && ay == 0.0)
+        return (floatBitsToInt(x) < 0 ? {float_literal(math.pi)} : 0.0) * (floatBitsToInt(y) < 0 ? -1.0 : 1.0);
+    MATC_PRECISE float a = ay <= ax ? matc_atan1(ay / ax) : {float_literal(math.pi / 2)} - matc_atan1(ax / ay);
+    if (x < 0.0)
+        a = {float_literal(math.pi)} - a;
+    return y < 0.0 || (y == 0.0 && floatBitsToInt(y) < 0) ? -a : a;
+}}
+
+float matc_asin(float x)
+{{
+    float ax = abs(x);
+    MATC_PRECISE float z, t;
+    bool big = ax > 0.5;
+    if (big) {{
+        z = 0.5 * (1.0 - ax);
+        t = sqrt(z);
+    }} else {{
+        z = ax * ax;
+        t = ax;
+    }}
+    MATC_PRECISE float r = ((((0.042163199048 * z + 0.024181311049) * z + 0.045470025998) * z
+                            + 0.074953002686) * z + 0.16666752422) * z * t + t;
+    if (big)
+        r = {float_literal(math.pi / 2)} - 2.0 * r;
+    return x < 0.0 ? -r : r;
+}}
+"""),
         "matc_environment": Helper(f"""\
 // What the environment shows along unit direction d.
 vec3 matc_environment(vec3 d)
@@ -999,8 +1068,8 @@ vec3 matc_environment(vec3 d)
         MATC_PRECISE vec3 r = matc_env_ground + (matc_env_zenith - matc_env_ground) * t;
         return r;
     }}
-    MATC_PRECISE float u = 0.5 + atan(d.y, d.x) * {inv2pi};
-    MATC_PRECISE float v = 0.5 + asin(clamp(d.z, -1.0, 1.0)) * {invpi};
+    MATC_PRECISE float u = 0.5 + matc_atan2(d.y, d.x) * {inv2pi};
+    MATC_PRECISE float v = 0.5 + matc_asin(clamp(d.z, -1.0, 1.0)) * {invpi};
     return matc_sample4(matc_env_image, u, v, true, true).rgb;
 }}
 
@@ -1026,7 +1095,7 @@ vec3 matc_reflect(vec3 n, vec3 e)
     MATC_PRECISE vec3 r = 2.0 * ne * n - e;
     return r;
 }}
-""", ("matc_relu", "matc_sample")),
+""", ("matc_relu", "matc_sample", "matc_trig")),
         "matc_refract": Helper("""\
 // The view direction e refracted into the surface (eta = 1 / refraction index);
 // mirrored instead on total internal reflection.
@@ -1077,9 +1146,10 @@ EMITTERS[FragmentType.NOISE] = _noise
 MAX_LIGHTS = 8
 ENV_KINDS = {"uniform": 0, "sky": 1, "image": 2}
 #: bitmap layer names -> the component of the RGBA bitmap sampler they read
-#: (evaluate.Image.channel's conventions; an engine binds a grey image as RGB)
+#: (evaluate.Image.channel's conventions; an engine binds a grey image, Y, as
+#: R = G = B)
 BITMAP_COMPONENTS = {"color_r": 0, "r": 0, "color_g": 1, "g": 1, "color_b": 2, "b": 2,
-                     "color_a": 3, "alpha": 3, "a": 3}
+                     "color_a": 3, "alpha": 3, "a": 3, "y": 0}
 
 
 def _scene(context):
@@ -1090,13 +1160,55 @@ def _scene(context):
     return context
 
 
-def _uniform(e: _Emit, name: str, gtype: str, meaning: str, default=None, array: int = 0,
-             declaration: Optional[str] = None):
+def const_literal(x: float) -> str:
+    """A float32 literal usable in a constant expression (uniform initialisers,
+    where uintBitsToFloat is not allowed): like float_literal, with -0.0 as
+    ``-0.0``, subnormals as decimals and infinities as an overflowing decimal.
+    NaN has none: ``0.0``, and the interface says so (an engine sets it)."""
+    f = to_float32(x)
+    if f != f:
+        return "0.0"
+    if f in (math.inf, -math.inf):
+        return "1e39" if f > 0 else "-1e39"
+    if f == 0.0:
+        return "-0.0" if math.copysign(1.0, f) < 0 else "0.0"
+    lit = float_literal(f)
+    if lit.startswith("uintBits"):       # subnormal
+        for p in range(1, 10):
+            lit = f"{f:.{p}g}"
+            if to_float32(float(lit)) == f:
+                break
+        if "." not in lit and "e" not in lit:
+            lit += ".0"
+    return lit
+
+
+def _const(gtype: str, value) -> str:
+    if gtype == "int":
+        return str(int(value))
+    if gtype in ("vec3", "vec4"):
+        return f"{gtype}({', '.join(const_literal(c) for c in value)})"
+    raise AssertionError(gtype)
+
+
+def _uniform(e: _Emit, name: str, gtype: str, meaning: str, value=None, array: int = 0):
+    """Declare a uniform once.  ``value``: its value under the context the code
+    is emitted for (a Python number, triple, or list of them for an array),
+    written as the initialiser and kept in the interface, where an engine (and
+    matc.gl_engine) reads what to set."""
     if name not in e.needs.uniforms:
-        decl = declaration or (f"uniform {gtype} {name}" + (f"[{array}]" if array else "")
-                               + (f" = {default}" if isinstance(default, str) else "") + ";")
-        e.needs.uniforms[name] = {"declaration": decl, "name": name, "type": gtype,
-                                  "array": array or None, "meaning": meaning}
+        decl = f"uniform {gtype} {name}" + (f"[{array}]" if array else "")
+        if value is not None:
+            init = (f"{gtype}[{array}]({', '.join(_const(gtype, v) for v in value)})" if array
+                    else _const(gtype, value))
+            decl += f" = {init}"
+        jv = value
+        if array and value is not None:
+            jv = [list(v) for v in value]
+        elif isinstance(value, tuple):
+            jv = list(value)
+        e.needs.uniforms[name] = {"declaration": decl + ";", "name": name, "type": gtype,
+                                  "array": array or None, "meaning": meaning, "value": jv}
     return name
 
 
@@ -1107,33 +1219,32 @@ def _lights_uniforms(e: _Emit):
     vecs, cols = [], []
     for li in lights:
         v = normalize(li.vector, "light direction") if li.kind == "directional" else li.vector
-        vecs.append(f"vec4({', '.join(float_literal(c) for c in v)}, {1.0 if li.kind == 'point' else 0.0})")
-        cols.append(vec3_literal(li.color))
+        vecs.append(tuple(float(c) for c in v) + (1.0 if li.kind == "point" else 0.0,))
+        cols.append(tuple(float(c) for c in li.color))
     pad = MAX_LIGHTS - len(lights)
-    vecs += ["vec4(0.0)"] * pad
-    cols += ["vec3(0.0)"] * pad
-    _uniform(e, "matc_light_count", "int", "how many of the lights are on (at most MATC_MAX_LIGHTS)",
-             str(len(lights)))
+    vecs += [(0.0, 0.0, 0.0, 0.0)] * pad
+    cols += [(0.0, 0.0, 0.0)] * pad
+    _uniform(e, "matc_light_count", "int", f"how many of the lights are on (at most {MAX_LIGHTS})",
+             len(lights))
     _uniform(e, "matc_light_vector", "vec4", "per light: xyz = unit direction towards a directional "
-             "light (w = 0) or a point light's position (w = 1; attenuation 1/d^2)",
-             f"vec4[{MAX_LIGHTS}]({', '.join(vecs)})", MAX_LIGHTS)
-    _uniform(e, "matc_light_color", "vec3", "per light: its colour",
-             f"vec3[{MAX_LIGHTS}]({', '.join(cols)})", MAX_LIGHTS)
+             "light (w = 0) or a point light's position (w = 1; attenuation 1/d^2)", vecs, MAX_LIGHTS)
+    _uniform(e, "matc_light_color", "vec3", "per light: its colour", cols, MAX_LIGHTS)
     e.needs.helper("matc_lights")
 
 
 def _env_uniforms(e: _Emit):
     ctx = _scene(e.context)
     env = ctx.environment
+    f3 = lambda v: tuple(float(c) for c in v)   # noqa: E731
     _uniform(e, "matc_env_kind", "int", "environment: 0 uniform colour, 1 sky gradient in z, "
-             "2 equirectangular image (z up)", str(ENV_KINDS[env.kind]))
-    _uniform(e, "matc_env_color", "vec3", "uniform environment colour", vec3_literal(env.color))
-    _uniform(e, "matc_env_zenith", "vec3", "sky colour straight up", vec3_literal(env.zenith))
-    _uniform(e, "matc_env_ground", "vec3", "sky colour straight down", vec3_literal(env.ground))
-    _uniform(e, "matc_env_image", "sampler2D", "equirectangular environment (RGB, row 0 at the top, "
-             "bound as stored: the shader flips rows itself)")
+             "2 equirectangular image (z up)", ENV_KINDS[env.kind])
+    _uniform(e, "matc_env_color", "vec3", "uniform environment colour", f3(env.color))
+    _uniform(e, "matc_env_zenith", "vec3", "sky colour straight up", f3(env.zenith))
+    _uniform(e, "matc_env_ground", "vec3", "sky colour straight down", f3(env.ground))
+    _uniform(e, "matc_env_image", "sampler2D", "equirectangular environment: RGBA (grey as R = G = B), "
+             "row 0 (the top, +z) at texel row 0; any filter and wrap (texels are fetched)")
     _uniform(e, "matc_env_irradiance", "vec3", "image environment: its cosine-weighted mean (the "
-             "ambient light it gives; matc.evaluate computes it)", "vec3(0.0)")
+             "ambient light it gives; matc.evaluate computes it)", (0.0, 0.0, 0.0))
     e.needs.helper("matc_environment")
 
 
@@ -1240,7 +1351,7 @@ def animation_uniform(label: str) -> str:
 def _animation(e: _Emit, f) -> str:
     ctx = _scene(e.context)
     return _uniform(e, animation_uniform(f.label), "vec3", f"the value of animation {f.label!r}",
-                    vec3_literal(ctx.animation(f.label)))
+                    tuple(float(c) for c in ctx.animation(f.label)))
 
 
 def chosen_path(frag, fid: int, context):

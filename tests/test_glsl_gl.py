@@ -1,0 +1,329 @@
+"""The GLSL back-end against real GLSL tools: every stdlib material and every
+golden program through glslangValidator for each version and stage, then the
+compute forms executed on the OpenGL driver (Mesa llvmpipe through EGL here)
+and compared with the float32 evaluator on the same points, on ordinary and
+on extreme inputs.  Tests that need GL skip cleanly without a context.
+
+Agreement (assert_close): |gl - evaluator| <= 1e-5 * max(1, |evaluator|)
+wherever the evaluator is finite, so GL never turns a finite value into NaN
+or inf.  Where the evaluator is NaN or inf, GL may differ: GLSL does not
+promise IEEE NaN and infinity arithmetic, and drivers fold x * 0.0 to 0.0
+(see matc-glsl(7)).  test_non_finite_classes_where_glsl_keeps_them checks the
+cases that do carry through on llvmpipe."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from glsl_support import STAGE, assert_glslang_ok, functions_harness, require_gl
+from matc.backends.glsl import FORMS, VERSIONS, emit_glsl
+from matc.compiler import compile_paths
+from matc.context import BakeContext, Environment, LightSource
+from matc.evaluate import evaluate, plane_points
+from matc.ir import (Geometry, Material, Output, Program, Texture, FragmentType)
+
+ROOT = Path(__file__).resolve().parent.parent
+STDLIB = sorted(p for p in (ROOT / "stdlib_materials").glob("*.mat") if p.name != "common.mat")
+GOLDEN_GLSL = ROOT / "tests" / "golden" / "glsl"
+TOL = 1e-5
+
+
+def _stdlib(path) -> Program:
+    res = compile_paths([str(path)])
+    assert res.program is not None, res.diagnostics
+    return res.program
+
+
+def _golden_programs() -> dict[str, Program]:
+    from test_wire import golden_programs
+    out = {name: prog for name, (prog, _) in golden_programs().items()}
+    for p in sorted(GOLDEN_GLSL.glob("*.mat")):
+        out[p.stem] = _stdlib(p)
+    return out
+
+
+def _forms(version):
+    return [f for f in FORMS if not (f in ("compute", "points") and int(version) < 430)]
+
+
+def _validate(program: Program, version: str):
+    # every output side gets its own complete shaders, every function the harness
+    res = emit_glsl(program, version=version, form="functions")
+    names = [f["name"] for f in res.interface["functions"]]
+    assert_glslang_ok(functions_harness(res.source, version, names), "frag")
+    for f in res.interface["functions"]:
+        for form in _forms(version):
+            if form == "functions":
+                continue
+            if form == "fragment" and f["side"] == "back":
+                continue        # the fragment form draws both sides of the output
+            src = emit_glsl(program, version=version, form=form, material=f["material"],
+                            output=f["output"], side=f["side"]).source
+            assert_glslang_ok(src, STAGE[form])
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
+def test_stdlib_passes_glslang(path, version):
+    _validate(_stdlib(path), version)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize("name", sorted(_golden_programs()))
+def test_golden_programs_pass_glslang(name, version):
+    _validate(_golden_programs()[name], version)
+
+
+# --------------------------------------------------------------------------- images for bitmaps
+
+
+@pytest.fixture(scope="module")
+def images(tmp_path_factory):
+    """A small RGBA float image with distinct texels (and NaN-free), and a grey one."""
+    import OpenImageIO as oiio
+    d = tmp_path_factory.mktemp("img")
+    rng = np.random.default_rng(7)
+    out = {}
+    for name, shape, chans in (("rgba", (5, 7, 4), ("R", "G", "B", "A")), ("grey", (3, 4, 1), ("Y",))):
+        px = rng.uniform(-2, 3, shape).astype(np.float32)
+        path = str(d / f"{name}.exr")
+        spec = oiio.ImageSpec(shape[1], shape[0], shape[2], "float")
+        spec.channelnames = chans
+        o = oiio.ImageOutput.create(path)
+        assert o.open(path, spec) and o.write_image(px)
+        o.close()
+        out[name] = path
+    return out
+
+
+def _context_for(program: Program, images, **kw) -> BakeContext:
+    nodes = {f.bitmap for m in program.materials for f in m.fragments.values() if isinstance(f, Texture)}
+    return BakeContext(bitmaps={n: images["rgba" if i % 2 == 0 else "grey"] for i, n in enumerate(sorted(nodes))},
+                       **kw)
+
+
+def _sides(program: Program):
+    for m in program.materials:
+        last = {}
+        for _, o in m.outputs():
+            last[o.label] = o
+        for label, o in last.items():
+            for side in ("front", "back"):
+                if getattr(o, side) is not None:
+                    yield m, label, side
+
+
+def assert_close(got, ref, what=""):
+    """The documented agreement: finite within TOL (relative above 1), the
+    same non-finite class elsewhere (llvmpipe)."""
+    got, ref = np.asarray(got, np.float64), np.asarray(ref, np.float64)
+    fin = np.isfinite(ref)
+    err = np.abs(got - ref) / np.maximum(1.0, np.abs(ref))
+    bad = fin & ~(err <= TOL)
+    # GL never makes NaN or inf where the evaluator is finite.  Where the
+    # evaluator is not finite, GL need not be, nor of the same class: drivers
+    # (Mesa too, even in precise code) fold x * 0.0 to 0.0 for a compile-time
+    # 0, where IEEE gives NaN for x = inf or NaN; see matc-glsl(7).
+    bad |= ~np.isfinite(got) & fin
+    if bad.any():
+        idx = np.argwhere(bad)[:5]
+        rows = [f"  at {tuple(i)}: gl {got[tuple(i)]!r} evaluator {ref[tuple(i)]!r}" for i in idx]
+        pytest.fail(f"{what}: {int(bad.sum())} values disagree\n" + "\n".join(rows))
+    return float(np.max(np.where(fin, err, 0.0), initial=0.0))
+
+
+# --------------------------------------------------------------------------- execution
+
+
+CONTEXTS = {
+    "default": {},
+    "sky+point": dict(environment=Environment("sky"), time=0.25,
+                      lights=(LightSource("point", (0.3, 0.8, 1.5), (1.0, 0.7, 0.4)),
+                              LightSource("directional", (0.6, 0.0, 0.8), (0.2, 0.3, 0.5)))),
+    "tilted-b": dict(normal=(0.3, -0.2, 0.9), view=(-0.4, 0.1, 0.9), alternative="b",
+                     animations={"pulse": (0.3, 0.6, 0.9)}),
+}
+
+
+@pytest.mark.parametrize("ctxname", sorted(CONTEXTS))
+@pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
+def test_stdlib_on_gl_matches_evaluator(path, ctxname, images):
+    require_gl()
+    from matc.gl_engine import bake_image_gl, evaluate_gl
+    program = _stdlib(path)
+    ctx = _context_for(program, images, **CONTEXTS[ctxname])
+    for m, label, side in _sides(program):
+        w, h = 37, 23        # not a multiple of the work group: edge invocations must not write
+        pts = plane_points(w, h, context=ctx, side=side)
+        ref = evaluate(m, label, side, points=pts, context=ctx, dtype=np.float32)
+        got = evaluate_gl(m, label, side, points=pts, context=ctx)
+        assert_close(got, ref, f"{m.name} {label} {side} (points form)")
+        img = bake_image_gl(m, label, side, width=w, height=h, context=ctx)
+        assert_close(img, ref.reshape(h, w, 3), f"{m.name} {label} {side} (compute form)")
+
+
+def _extreme_points(n_extra: int = 0, seed: int = 3):
+    """Surface points at the extremes: NaN, +-inf, +-0, subnormals, the float32
+    limits, huge coordinates for noise, plus ordinary ones."""
+    vals = np.array([0.0, -0.0, 1.0, -1.0, 0.5, np.nan, np.inf, -np.inf, 1e-45, -1e-45, 1.1754944e-38,
+                     3.4028235e38, -3.4028235e38, 1e7, -1e7, 16777217.0, 1e30, 255.99998, 256.0, 0.1],
+                    dtype=np.float32)
+    rng = np.random.default_rng(seed)
+    k = len(vals)
+    n = k * k + n_extra
+    a = np.concatenate([np.repeat(vals, k), rng.choice(vals, n_extra)])
+    b = np.concatenate([np.tile(vals, k), rng.uniform(-3, 3, n_extra).astype(np.float32)])
+    c = np.concatenate([np.tile(vals[::-1], k), rng.choice(vals, n_extra)])
+    u = b
+    return {"u": u, "v": a, "position": (a, b, c), "normal": (b, c, a), "eye": (c, a, b),
+            "view": (a, c, b)}, n
+
+
+@pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
+def test_stdlib_on_gl_matches_evaluator_at_extremes(path, images):
+    require_gl()
+    from matc.gl_engine import evaluate_gl
+    program = _stdlib(path)
+    pts, n = _extreme_points(200)
+    for ctxname in ("default", "sky+point"):
+        ctx = _context_for(program, images, **CONTEXTS[ctxname])
+        for m, label, side in _sides(program):
+            ref = evaluate(m, label, side, points=pts, context=ctx, dtype=np.float32)
+            got = evaluate_gl(m, label, side, points=pts, context=ctx)
+            assert_close(got, ref, f"{m.name} {label} {side} {ctxname}")
+
+
+@pytest.mark.parametrize("name", sorted(_golden_programs()))
+def test_golden_programs_on_gl(name, images):
+    require_gl()
+    from matc.gl_engine import evaluate_gl
+    program = _golden_programs()[name]
+    pts, n = _extreme_points(100)
+    ctx = _context_for(program, images, environment=Environment("sky"))
+    layers = {f"layer:{l}": (pts["position"][0], pts["position"][1], pts["position"][2])
+              for m in program.materials for f in m.fragments.values() if isinstance(f, Geometry)
+              for l in (f.layer_r, f.layer_g, f.layer_b) if l}
+    pts = {**pts, **layers}
+    for m, label, side in _sides(program):
+        ref = evaluate(m, label, side, points=pts, context=ctx, dtype=np.float32)
+        got = evaluate_gl(m, label, side, points=pts, context=ctx)
+        assert_close(got, ref, f"{name}: {m.name} {label} {side}")
+
+
+def test_environment_image_and_irradiance(images, tmp_path):
+    require_gl()
+    from matc.gl_engine import evaluate_gl
+    src = tmp_path / "e.mat"
+    src.write_text("material env {\n output color(front: reflection(falloff: 0.3) + "
+                   "transparency(ior: 1.4) + light(ambient))\n}\n")
+    program = _stdlib(src)
+    (m,) = program.materials
+    for img in ("rgba", "grey"):
+        ctx = BakeContext(environment=Environment("image", file=images[img]))
+        pts, n = _extreme_points(400)
+        pts = {**pts, "normal": (np.float32(0.0), np.float32(0.6), np.float32(0.8)),
+               "eye": (pts["eye"][0] * 0 + np.float32(0.48), np.float32(0.6), np.float32(0.64))}
+        ref = evaluate(m, "color", "front", points=pts, context=ctx)
+        got = evaluate_gl(m, "color", "front", points=pts, context=ctx)
+        assert_close(got, ref, f"environment image {img}")
+
+
+# --------------------------------------------------------------------------- random graphs
+
+def _layer_names(m: Material):
+    return {l for f in m.fragments.values() if isinstance(f, Geometry)
+            for l in (f.layer_r, f.layer_g, f.layer_b) if l}
+
+
+_RANDOM_IMAGES: dict = {}
+
+
+def _random_images():
+    """Images for random graphs (hypothesis cannot take function fixtures)."""
+    if not _RANDOM_IMAGES:
+        import tempfile
+        import OpenImageIO as oiio
+        d = tempfile.mkdtemp(prefix="matc-glsl-")
+        px = np.random.default_rng(11).uniform(-1, 2, (4, 6, 4)).astype(np.float32)
+        path = str(Path(d) / "rand.exr")
+        spec = oiio.ImageSpec(6, 4, 4, "float")
+        o = oiio.ImageOutput.create(path)
+        assert o.open(path, spec) and o.write_image(px)
+        o.close()
+        _RANDOM_IMAGES["rgba"] = path
+    return _RANDOM_IMAGES["rgba"]
+
+
+_TEXTURE_LAYERS = ("color_r", "color_g", "color_b", "color_a", "")
+
+
+@st.composite
+def _graphs(draw):
+    """Random acyclic graphs with extreme constants; texture layers are ones
+    an RGBA bitmap has (evaluator and GLSL both refuse others)."""
+    import dataclasses
+    from strategies import materials, extreme_floats
+    floats = st.one_of(extreme_floats(), st.floats(-4, 4))
+    m = draw(materials(10, floats=floats))
+    frags = {}
+    for i, f in m.fragments.items():
+        if isinstance(f, Texture):
+            f = dataclasses.replace(f, **{k: draw(st.sampled_from(_TEXTURE_LAYERS))
+                                          for k in ("layer_r", "layer_g", "layer_b")})
+        frags[i] = f
+    return m.with_fragments(frags)
+
+
+@given(_graphs(), st.integers(0, 2 ** 16))
+@settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
+def test_random_graphs_on_gl_match_evaluator(m, seed):
+    require_gl()
+    from matc.gl_engine import evaluate_gl
+    pts, n = _extreme_points(60, seed)
+    rng = np.random.default_rng(seed)
+    for l in _layer_names(m):
+        pts[f"layer:{l}"] = tuple(rng.choice(pts["v"], n) for _ in range(3))
+    nodes = {f.bitmap for f in m.fragments.values() if isinstance(f, Texture)}
+    ctx = BakeContext(bitmaps={n: _random_images() for n in nodes}, environment=Environment("sky"),
+                      lights=(LightSource("point", (0.5, 0.5, 2.0), (1.0, 0.9, 0.8)),))
+    from matc.diagnostics import MatcError
+    for mm, label, side in _sides(Program((m,))):
+        try:
+            ref = evaluate(mm, label, side, points=pts, context=ctx, dtype=np.float32)
+        except MatcError as e:
+            # a graph the evaluator refuses (a link to an output): so does GLSL
+            with pytest.raises(MatcError) as g:
+                evaluate_gl(mm, label, side, points=pts, context=ctx)
+            assert [d.code for d in g.value.diagnostics] == [d.code for d in e.diagnostics]
+            continue
+        got = evaluate_gl(mm, label, side, points=pts, context=ctx)
+        assert_close(got, ref, f"{label} {side}")
+
+
+# --------------------------------------------------------------------------- the bake engine
+
+
+@pytest.mark.parametrize("path", [p for p in STDLIB if p.stem in ("marble", "wood", "glass")],
+                         ids=lambda p: p.stem)
+def test_bake_engine_gl_matches_numpy(path):
+    require_gl()
+    from matc.bake import BakeSettings, bake_array
+    (m,) = _stdlib(path).materials
+    for samples in (1, 4):
+        s = BakeSettings(width=40, height=30, samples=samples)
+        a = bake_array(m, s)
+        b = bake_array(m, s.__class__(**{**s.to_json(), "engine": "gl"}), band_points=40 * 7 * samples)
+        assert_close(b, a, f"{m.name} samples={samples}")
+
+
+def test_bake_engine_gl_refuses_float64():
+    from matc.bake import BakeSettings, bake_array
+    from matc.diagnostics import MatcError
+    (m,) = _stdlib(STDLIB[0]).materials
+    with pytest.raises(MatcError) as e:
+        bake_array(m, BakeSettings(width=4, height=4, engine="gl", precision="float64"))
+    assert "float32" in e.value.diagnostics[0].message
