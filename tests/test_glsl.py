@@ -273,3 +273,70 @@ def test_cli_writes_glsl_and_interface(tmp_path):
     r = subprocess.run([sys.executable, "-m", "matc", "compile", "-t", "glsl", "--glsl-form", "compute",
                         "--glsl-version", "330", str(src)], capture_output=True, text=True)
     assert r.returncode == 2 and "E901" in r.stderr and "Traceback" not in r.stderr
+
+
+# --------------------------------------------------------------------------- golden files
+
+from pathlib import Path  # noqa: E402
+import os  # noqa: E402
+
+GOLDEN = Path(__file__).parent / "golden" / "glsl"
+GOLDEN_SOURCES = sorted(GOLDEN.glob("*.mat"))
+#: (file suffix, emit_glsl arguments) of each golden output
+GOLDEN_FORMS = {
+    "450.glsl": dict(version="450", form="functions"),
+    "330.glsl": dict(version="330", form="functions"),
+    "330.frag": dict(version="330", form="fragment"),
+    "450.comp": dict(version="450", form="compute"),
+}
+
+
+def _golden_context():
+    from matc.context import DEFAULT_LAYERS, BakeContext
+    return BakeContext(layers={**DEFAULT_LAYERS, "a": "u", "b": "position", "c": (0.25, -0.0, 2.0)})
+
+
+def _golden_program(path):
+    from matc.compiler import compile_paths
+    res = compile_paths([str(path)])
+    assert res.program is not None, res.diagnostics
+    return res.program
+
+
+@pytest.mark.parametrize("path", GOLDEN_SOURCES, ids=[p.stem for p in GOLDEN_SOURCES])
+def test_golden_glsl(path):
+    """The GLSL for the golden programs, byte for byte (MATC_UPDATE_GOLDEN=1
+    rewrites them after a deliberate change; review the diff)."""
+    program = _golden_program(path)
+    for suffix, kw in GOLDEN_FORMS.items():
+        res = emit_glsl(program, **kw, context=_golden_context())
+        texts = {f"{path.stem}.{suffix}": res.source}
+        if suffix == "450.glsl":
+            texts[f"{path.stem}.interface.json"] = json.dumps(res.interface, indent=2) + "\n"
+        for name, text in texts.items():
+            gold = GOLDEN / name
+            if os.environ.get("MATC_UPDATE_GOLDEN") == "1":
+                gold.write_text(text)
+            assert gold.read_text() == text, f"{gold} differs; MATC_UPDATE_GOLDEN=1 rewrites it"
+
+
+def test_compile_path_does_not_import_numpy():
+    code = ("import sys, matc.backends.glsl as g\n"
+            "from matc.compiler import compile_paths\n"
+            f"p = compile_paths([{str(GOLDEN_SOURCES[0])!r}]).program\n"
+            "g.emit_glsl(p, form='compute'); g.emit_glsl(p, form='fragment', version='330')\n"
+            "bad = [m for m in ('numpy', 'OpenImageIO', 'moderngl') if m in sys.modules]\n"
+            "assert not bad, bad\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
+def test_noise_constants_are_read_from_noise_module():
+    import matc.noise as noise
+    from matc.backends.glsl import _noise_constants
+    k = _noise_constants()
+    for name in ("PERIOD", "PERM", "GRADIENTS", "POINT_JITTER_SALT", "POINT_VALUE_SALT",
+                 "POINT_JITTER_SCALE", "POINT_VALUE_SCALE"):
+        assert k[name] == getattr(noise, name), name
+    src = emit_glsl(_everything()).source
+    assert ", ".join(str(v) for v in noise.PERM[:16]) in src

@@ -327,3 +327,60 @@ def test_bake_engine_gl_refuses_float64():
     with pytest.raises(MatcError) as e:
         bake_array(m, BakeSettings(width=4, height=4, engine="gl", precision="float64"))
     assert "float32" in e.value.diagnostics[0].message
+
+
+# --------------------------------------------------------------------------- what does carry through
+
+CARRY = """
+material carry {
+    g = geometry("a", "b", "c")
+    output color(front: ramp(g, channel: red, mode: smooth) { 0: #000000  1: #ffffff },
+                 back: min(g, 0.5) + max(g, -0.5))
+    output displacement(front: noise(perlin, g), back: noise(point_signed, g))
+    output audio(front: 1 / g, back: g - g)
+    output particles(front: texture(3, g, filtered: true), back: clamp(g, 0, 1))
+}
+"""
+
+
+def test_non_finite_classes_where_glsl_keeps_them(tmp_path, images):
+    """What matc's own NaN handling guarantees on llvmpipe: NaN and +-inf in
+    the inputs come out of ramps, clamps, noise, textures, division and
+    subtraction with the evaluator's class (NaN, +inf, -inf) exactly."""
+    require_gl()
+    from matc.gl_engine import evaluate_gl
+    src = tmp_path / "carry.mat"
+    src.write_text(CARRY)
+    (m,) = _stdlib(src).materials
+    vals = np.array([np.nan, np.inf, -np.inf, 0.0, -0.0, 0.5, 1e-45, 3.4e38], dtype=np.float32)
+    a, b = np.repeat(vals, len(vals)), np.tile(vals, len(vals))
+    pts = {"u": a, "v": b, "position": (a, b, a), "normal": (0.0, 0.0, 1.0), "eye": (0.0, 0.0, 1.0),
+           "view": (0.0, 0.0, 1.0), "layer:a": a, "layer:b": b, "layer:c": (b, a, b)}
+    ctx = BakeContext(bitmaps={3: images["rgba"]})
+    for label in ("color", "displacement", "audio", "particles"):
+        for side in ("front", "back"):
+            ref = evaluate(m, label, side, points=pts, context=ctx)
+            got = evaluate_gl(m, label, side, points=pts, context=ctx)
+            assert_close(got, ref, f"{label} {side}")
+            assert np.array_equal(np.isnan(got), np.isnan(ref)), (label, side)
+            inf = np.isinf(ref)
+            assert np.array_equal(got[inf], ref[inf]), (label, side)
+            assert (~np.isfinite(ref)).any() or label == "particles"
+
+
+def test_cli_bake_engine_gl(tmp_path):
+    require_gl()
+    import subprocess
+    import sys
+    import OpenImageIO as oiio
+    out = {}
+    for engine in ("numpy", "gl"):
+        path = tmp_path / f"{engine}.exr"
+        r = subprocess.run([sys.executable, "-m", "matc", "bake", str(ROOT / "stdlib_materials" / "wood.mat"),
+                            "--size", "48x32", "--engine", engine, "--format", "float", "-o", str(path),
+                            "--quiet"], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        buf = oiio.ImageBuf(str(path))
+        out[engine] = buf.get_pixels(oiio.FLOAT)
+    assert out["gl"].shape == (32, 48, 3)
+    assert_close(out["gl"], out["numpy"], "matc bake --engine gl")

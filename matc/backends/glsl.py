@@ -543,7 +543,11 @@ def _fragment_main(version, members, functions, target, output):
         var = f"matc_in_{n}"
         decls.append((f"layout(location = {k}) " if loc else "") + f"in {t} {var};")
         inputs.append({"name": var, "type": t, "member": n, "location": k if loc else None})
-        assigns.append(f"    s.{n} = {var};")
+        if n in ("normal", "view"):
+            # the side being shaded: a back face is shaded with the flipped normal
+            assigns.append(f"    s.{n} = gl_FrontFacing ? {var} : -{var};")
+        else:
+            assigns.append(f"    s.{n} = {var};")
     by_side = {sf.side: sf.name for sf, _ in functions if sf.label == output}
     body = ["void main()", "{", "    MatcSurface s;", *assigns]
     def draw(side):
