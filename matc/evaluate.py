@@ -37,6 +37,13 @@ exactly with fmod instead of widening), so a float32 GLSL shader can match it.
 
 All numpy floating-point warnings are silenced: IEEE results (inf, NaN) are
 the documented values, see matc-language(7), section SEMANTICS.
+
+``evaluate`` keeps no state between calls (images are cached by path and
+mtime), so bands may be evaluated on several threads at once.  For a surface
+other than the bake plane (``matc preview``'s sphere), build the points
+yourself: ``{"u", "v", "position", "normal", "eye", "view"}`` plus any
+``"layer:NAME"``; ``plane_points`` computes its u and v in float64 and rounds
+them once to ``dtype``.
 """
 from __future__ import annotations
 
