@@ -31,9 +31,11 @@ frees each intermediate array once its last reader is done.  ``dtype``
 float64 is the reference path: it gives, bit for bit, what the constant
 folder computes for constant subgraphs, because the arithmetic fragments
 (blender, clamp, matrix, ramp) run the very functions of ``matc.semantics``
-with a numpy ``xp``.  float32 is the fast path and keeps every operation in
-float32 (the one documented exception: nothing; noise wraps its lattice
-exactly with fmod instead of widening), so a float32 GLSL shader can match it.
+with a numpy ``xp``.  float32 is the fast path and keeps every per-point
+operation in float32, noise included (it wraps its lattice exactly with fmod
+instead of widening to float64), so a float32 GLSL shader can match it.  The
+one float64 computation is per context, not per point: the mean (irradiance)
+of an image environment, rounded once to float32.
 
 All numpy floating-point warnings are silenced: IEEE results (inf, NaN) are
 the documented values, see matc-language(7), section SEMANTICS.
