@@ -10,7 +10,7 @@ from .diagnostics import Diagnostic, Note, diag
 from .ir import (OUTPUT_LABELS, Alternative, Blender, BlendType, Color, Geometry, Material, Output,
                  Texture)
 from .irprint import describe
-from .passes.cycles import links, successors, topological_order
+from .passes.cycles import is_id, links, successors, topological_order
 from .passes.merge import equivalence_classes
 from .passes.prune import live, reachable
 
@@ -74,7 +74,8 @@ def _dead(material: Material, alive: set[int]) -> list[Diagnostic]:
     if not dead:
         return []
     dead_set = set(dead)
-    unused_roots = [b.fragment for b in material.bindings if b.uses == 0 and b.fragment in dead_set]
+    unused_roots = [b.fragment for b in material.bindings
+                    if b.uses == 0 and is_id(b.fragment) and b.fragment in dead_set]
     covered = reachable(material, unused_roots)
     remaining = [fid for fid in dead if fid not in covered]
     remaining_set = set(remaining)
@@ -96,13 +97,13 @@ def _dead(material: Material, alive: set[int]) -> list[Diagnostic]:
 
     roots = [fid for fid in remaining if fid not in used_by_dead]
     # Fragments on dead cycles have no root; they are reported one by one.
-    for fid in roots + [f for f in remaining if f not in used_by_dead or True]:
+    for fid in roots + remaining:
         if fid in seen:
             continue
         n = mark(fid)
         tail = f", nor are the {n} fragment{'s' if n != 1 else ''} that only it uses" if n else ""
         out.append(diag("W400", f"{describe(fid, frags[fid])} is not used by any output{tail}; "
-                                f"remove it, or link it to an output", frags[fid].span))
+                                f"remove it, or link it to an output", getattr(frags[fid], "span", None)))
     return out
 
 
@@ -110,7 +111,8 @@ def _unused_bindings(material: Material) -> list[Diagnostic]:
     out = []
     for b in material.bindings:
         if b.uses == 0:
-            span = b.span if b.span is not None else getattr(material.fragments.get(b.fragment), "span", None)
+            frag = material.fragments.get(b.fragment) if is_id(b.fragment) else None
+            span = b.span if b.span is not None else getattr(frag, "span", None)
             out.append(diag("W401", f"binding '{b.name}' is never used; remove it, or use it in an output",
                             span))
     return out
@@ -154,7 +156,7 @@ def _alternatives(material: Material) -> list[Diagnostic]:
     out = []
     for fid, f in alts:
         a, b = f.alt_a, f.alt_b
-        if a not in frags or b not in frags:
+        if not (is_id(a) and is_id(b) and a in frags and b in frags):
             continue
         if classes.get(a, a) == classes.get(b, b):
             why = "paths A and B compute the same thing"
@@ -169,7 +171,7 @@ def _alternatives(material: Material) -> list[Diagnostic]:
 
 
 def _division(material: Material, fid, f) -> list[Diagnostic]:
-    d = material.fragments.get(f.data_b) if f.data_b is not None else None
+    d = material.fragments.get(f.data_b) if is_id(f.data_b) else None
     if not isinstance(d, Color):
         return []
     zero = [c for c, v in zip(_CHANNELS, d.rgb) if v == 0.0]
