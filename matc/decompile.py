@@ -296,8 +296,13 @@ class _Decompiler:
                 uses[r] += 1
         self.uses = uses
         cyclic = _cyclic(self.frags, self.links)
+        # A binding for: what is used more than once, never, or on a cycle (the
+        # language needs one); what the source named (the author's structure, kept);
+        # ramps and matrices (their blocks and rows read better on their own).
         self.bound = {i for i, f in self.frags.items()
-                      if not isinstance(f, ir.Output) and (uses[i] != 1 or i in cyclic)}
+                      if not isinstance(f, ir.Output)
+                      and (uses[i] != 1 or i in cyclic or _usable_name(f.name)
+                           or isinstance(f, (ir.Ramp, ir.Matrix)))}
         # Patterns that fold a used-once child into the parent's notation.
         self.consumed: set = set()
         self.neg: set = set()
@@ -352,7 +357,7 @@ class _Decompiler:
             if i not in self.bound:
                 continue
             f = self.frags[i]
-            base = f.name if f.name and _IDENT.match(f.name) and f.name not in _RESERVED else _hint(f)
+            base = f.name if _usable_name(f.name) else _hint(f)
             name, k = base, 1
             while name in taken:
                 k += 1
@@ -503,6 +508,10 @@ def _ramp_color(rgb) -> str:
     # ...and a colour ending in a name ("nan") before "(" would read as a call.
     t = color_text(rgb, False)
     return f"({t})" if t.endswith(("nan", "inf")) else t
+
+
+def _usable_name(name) -> bool:
+    return bool(name) and _IDENT.match(name) is not None and name not in _RESERVED
 
 
 def _call(name: str, args: list) -> str:
