@@ -37,6 +37,27 @@ def glslang(source: str, stage: str) -> tuple[int, str]:
     return r.returncode, r.stdout + r.stderr
 
 
+def assert_glslang_all_ok(sources: list, stage: str):
+    """Many shaders of one stage in one glslangValidator run (each file is
+    compiled on its own; a run costs more than a shader)."""
+    if GLSLANG is None:
+        pytest.skip("glslangValidator is not installed (Debian: glslang-tools)")
+    if not sources:
+        return
+    with tempfile.TemporaryDirectory() as d:
+        paths = []
+        for i, src in enumerate(sources):
+            p = Path(d) / f"shader{i}.{stage}"
+            p.write_text(src)
+            paths.append(str(p))
+        r = subprocess.run([GLSLANG, "-S", stage, *paths], capture_output=True, text=True)
+    msg = r.stdout + r.stderr
+    if r.returncode != 0 or "WARNING" in msg:
+        for src in sources:       # find the culprit, with its listing
+            assert_glslang_ok(src, stage)
+        raise AssertionError(msg)
+
+
 def assert_glslang_ok(source: str, stage: str):
     rc, msg = glslang(source, stage)
     assert rc == 0, msg + "\n" + "\n".join(f"{i + 1:4} {l}" for i, l in enumerate(source.splitlines()))

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from glsl_support import STAGE, assert_glslang_ok, functions_harness, require_gl
+from glsl_support import STAGE, assert_glslang_all_ok, functions_harness, require_gl
 from matc.backends.glsl import FORMS, VERSIONS, emit_glsl
 from matc.compiler import compile_paths
 from matc.context import BakeContext, Environment, LightSource
@@ -42,7 +42,7 @@ def _golden_programs() -> dict[str, Program]:
     from test_wire import golden_programs
     out = {name: prog for name, (prog, _) in golden_programs().items()}
     for p in sorted(GOLDEN_GLSL.glob("*.mat")):
-        out[p.stem] = _stdlib(p)
+        out[f"glsl-{p.stem}"] = _stdlib(p)
     return out
 
 
@@ -50,20 +50,30 @@ def _forms(version):
     return [f for f in FORMS if not (f in ("compute", "points") and int(version) < 430)]
 
 
+def _layer_context(program: Program) -> BakeContext:
+    """The default context, plus every geometry layer the program reads (as the
+    position) so the compute form can be written."""
+    from matc.context import DEFAULT_LAYERS
+    names = {l for m in program.materials for f in m.fragments.values() if isinstance(f, Geometry)
+             for l in (f.layer_r, f.layer_g, f.layer_b) if l}
+    return BakeContext(layers={**{n: "position" for n in names}, **DEFAULT_LAYERS})
+
+
 def _validate(program: Program, version: str):
-    # every output side gets its own complete shaders, every function the harness
+    """Every function in the harness, and each output side's complete shaders."""
+    ctx = _layer_context(program)
     res = emit_glsl(program, version=version, form="functions")
     names = [f["name"] for f in res.interface["functions"]]
-    assert_glslang_ok(functions_harness(res.source, version, names), "frag")
+    by_stage = {"frag": [functions_harness(res.source, version, names)], "comp": []}
     for f in res.interface["functions"]:
         for form in _forms(version):
-            if form == "functions":
-                continue
-            if form == "fragment" and f["side"] == "back":
+            if form == "functions" or (form == "fragment" and f["side"] == "back"):
                 continue        # the fragment form draws both sides of the output
             src = emit_glsl(program, version=version, form=form, material=f["material"],
-                            output=f["output"], side=f["side"]).source
-            assert_glslang_ok(src, STAGE[form])
+                            output=f["output"], side=f["side"], context=ctx).source
+            by_stage[STAGE[form]].append(src)
+    for stage, sources in by_stage.items():
+        assert_glslang_all_ok(sources, stage)
 
 
 @pytest.mark.parametrize("version", VERSIONS)
