@@ -101,7 +101,8 @@ def _dead(material: Material, alive: set[int]) -> list[Diagnostic]:
         if fid in seen:
             continue
         n = mark(fid)
-        tail = f", nor are the {n} fragment{'s' if n != 1 else ''} that only it uses" if n else ""
+        tail = ("" if n == 0 else ", nor is the fragment that only it uses" if n == 1
+                else f", nor are the {n} fragments that only it uses")
         out.append(diag("W400", f"{describe(fid, frags[fid])} is not used by any output{tail}; "
                                 f"remove it, or link it to an output", getattr(frags[fid], "span", None)))
     return out

@@ -35,7 +35,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from ..ir import (Blender, BlendType, Clamp, Color, Material, Matrix, Output, ref_fields,
+from ..ir import (Blender, BlendType, Clamp, Color, Fragment, Material, Matrix, Output, ref_fields,
                   remap_refs)
 from ..semantics import RULES, SCALAR, clamp as clamp_value, constant_value, matrix_rows
 from .cycles import topological_order
@@ -123,6 +123,8 @@ def fold_constants_counted(material: Material) -> tuple[Material, FoldStats]:
     new: dict[int, object] = {}
     n_const = n_ident = n_clamp = 0
     for fid in topological_order(material):
+        if not isinstance(frags[fid], Fragment):
+            continue
         frag = remap_refs(frags[fid], alias)
         if isinstance(frag, Color):
             const[fid] = frag.rgb
@@ -149,7 +151,7 @@ def fold_constants_counted(material: Material) -> tuple[Material, FoldStats]:
             frag = dataclasses.replace(frag, red=limit[0], green=limit[1], blue=limit[2], data=inner.data)
             n_clamp += 1
         new[fid] = frag
-    if not new and not alias:
+    if n_const + n_ident + n_clamp == 0:
         return material, FoldStats()
     out = {fid: new[fid] if fid in new else remap_refs(f, alias) for fid, f in frags.items()}
     bindings = tuple(b if b.fragment not in alias else dataclasses.replace(b, fragment=alias[b.fragment])

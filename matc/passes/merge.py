@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from ..ir import Material, Output, fragment_key, remap_refs
+from ..ir import Fragment, Material, Output, fragment_key, remap_refs
 from .cycles import topological_order
 
 
@@ -24,7 +24,7 @@ def equivalence_classes(material: Material) -> dict[int, int]:
     first: dict[tuple, int] = {}
     for fid in topological_order(material):
         frag = frags[fid]
-        if isinstance(frag, Output):
+        if isinstance(frag, Output) or not isinstance(frag, Fragment):
             cls[fid] = fid
             continue
         cls[fid] = first.setdefault(fragment_key(remap_refs(frag, cls)), fid)
