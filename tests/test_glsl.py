@@ -288,6 +288,7 @@ GOLDEN_FORMS = {
     "330.glsl": dict(version="330", form="functions"),
     "330.frag": dict(version="330", form="fragment"),
     "450.comp": dict(version="450", form="compute"),
+    "450.alt-b.glsl": dict(version="450", form="functions", alternative="b"),
 }
 
 

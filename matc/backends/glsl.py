@@ -904,12 +904,14 @@ float matc_relu(float x)
 {
     return isnan(x) ? x : (x > 0.0 ? x : 0.0);
 }
-
+"""),
+        "matc_relu3": Helper("""\
 vec3 matc_relu3(vec3 x)
 {
     return vec3(matc_relu(x.x), matc_relu(x.y), matc_relu(x.z));
 }
-
+""", ("matc_relu",)),
+        "matc_dot": Helper("""\
 // a.b summed left to right (dot() may be fused or reordered).
 float matc_dot(vec3 a, vec3 b)
 {
@@ -952,8 +954,8 @@ vec3 matc_direct(vec3 p, vec3 n, float f)
     }
     return total;
 }
-""", ("matc_relu",)),
-        "matc_sample": Helper(f"""\
+""", ("matc_relu", "matc_dot")),
+        "matc_sample4": Helper(f"""\
 // Bitmap look-up at (u, v), as evaluate's sample: u rightwards, v upwards,
 // repeat (v clamps when clamp_v), bilinear between texel centres or the
 // nearest texel, texels fetched (so no driver filtering or wrap applies).
@@ -1003,6 +1005,8 @@ vec4 matc_sample4(sampler2D img, float u, float v, bool filtered, bool clamp_v)
     return r;
 }}
 
+"""),
+        "matc_sample": Helper(f"""\
 // A texture fragment: components of the RGBA bitmap per channel (-1: none, 0).
 vec3 matc_sample(sampler2D img, float u, float v, bool filtered, ivec3 comps)
 {{
@@ -1012,7 +1016,7 @@ vec3 matc_sample(sampler2D img, float u, float v, bool filtered, ivec3 comps)
     return vec3(comps.x < 0 ? 0.0 : t[comps.x], comps.y < 0 ? 0.0 : t[comps.y],
                 comps.z < 0 ? 0.0 : t[comps.z]);
 }}
-"""),
+""", ("matc_sample4",)),
         "matc_trig": Helper(f"""\
 // atan2 and asin to about 2e-7 (Cephes' float kernels): GLSL's built-ins are
 // only required to be within a few 1e-3 and are, on some drivers, which moves
@@ -1077,6 +1081,8 @@ vec3 matc_environment(vec3 d)
     return matc_sample4(matc_env_image, u, v, true, true).rgb;
 }}
 
+""", ("matc_sample4", "matc_trig")),
+        "matc_irradiance": Helper(f"""\
 // Ambient light at normal n: the environment's cosine-weighted mean over the
 // hemisphere (exact for uniform and sky; precomputed for an image).
 vec3 matc_irradiance(vec3 n, float f)
@@ -1092,14 +1098,16 @@ vec3 matc_irradiance(vec3 n, float f)
     return matc_env_irradiance;
 }}
 
+"""),
+        "matc_reflect": Helper("""\
 // The view direction e mirrored about n.
 vec3 matc_reflect(vec3 n, vec3 e)
-{{
+{
     MATC_PRECISE float ne = matc_dot(n, e);
     MATC_PRECISE vec3 r = 2.0 * ne * n - e;
     return r;
-}}
-""", ("matc_relu", "matc_sample", "matc_trig")),
+}
+""", ("matc_dot",)),
         "matc_refract": Helper("""\
 // The view direction e refracted into the surface (eta = 1 / refraction index);
 // mirrored instead on total internal reflection.
@@ -1112,7 +1120,7 @@ vec3 matc_refract(vec3 n, vec3 e, float eta)
     MATC_PRECISE vec3 r = 2.0 * cosi * n - e;
     return k < 0.0 ? r : t;
 }
-""", ("matc_environment",)),
+""", ("matc_relu", "matc_dot")),
         "matc_volume": Helper("""\
 // Volume: "wrap" lighting per channel, max(0, (n.L + c) / (1 + c)) per light.
 vec3 matc_volume(vec3 p, vec3 n, vec3 wrap)
@@ -1128,7 +1136,7 @@ vec3 matc_volume(vec3 p, vec3 n, vec3 wrap)
     }
     return total;
 }
-""", ("matc_lights",)),
+""", ("matc_lights", "matc_relu3")),
     }
 
 
@@ -1236,7 +1244,9 @@ def _lights_uniforms(e: _Emit):
     e.needs.helper("matc_lights")
 
 
-def _env_uniforms(e: _Emit):
+def _env_uniforms(e: _Emit, image: bool):
+    """The environment's uniforms; ``image``: also the sampler (only a look-up
+    along a direction reads it; ambient light reads the precomputed mean)."""
     ctx = _scene(e.context)
     env = ctx.environment
     f3 = lambda v: tuple(float(c) for c in v)   # noqa: E731
@@ -1245,11 +1255,23 @@ def _env_uniforms(e: _Emit):
     _uniform(e, "matc_env_color", "vec3", "uniform environment colour", f3(env.color))
     _uniform(e, "matc_env_zenith", "vec3", "sky colour straight up", f3(env.zenith))
     _uniform(e, "matc_env_ground", "vec3", "sky colour straight down", f3(env.ground))
-    _uniform(e, "matc_env_image", "sampler2D", "equirectangular environment: RGBA (grey as R = G = B), "
-             "row 0 (the top, +z) at texel row 0; any filter and wrap (texels are fetched)")
+    if image:
+        _uniform(e, "matc_env_image", "sampler2D", "equirectangular environment: RGBA (grey as R = G = B), "
+                 "row 0 (the top, +z) at texel row 0; any filter and wrap (texels are fetched)")
     _uniform(e, "matc_env_irradiance", "vec3", "image environment: its cosine-weighted mean (the "
              "ambient light it gives; matc.evaluate computes it)", (0.0, 0.0, 0.0))
+
+
+def _irradiance(e: _Emit, normal: str, falloff: str) -> str:
+    _env_uniforms(e, image=False)
+    e.needs.helper("matc_irradiance")
+    return f"matc_irradiance({normal}, {falloff})"
+
+
+def _environment(e: _Emit, direction: str) -> str:
+    _env_uniforms(e, image=True)
     e.needs.helper("matc_environment")
+    return f"matc_environment({direction})"
 
 
 def _falloff(frag) -> float:
@@ -1270,8 +1292,7 @@ def _light(e: _Emit, f) -> str:
         _lights_uniforms(e)
         parts.append(f"matc_direct(s.position, {n}, {fo})")
     if ambient:
-        _env_uniforms(e)
-        parts.append(f"matc_irradiance({n}, {fo})")
+        parts.append(_irradiance(e, n, fo))
     # evaluate starts from zeros and adds: 0 + x, which turns -0.0 into +0.0
     return e.local(f, " + ".join(["vec3(0.0)"] + parts))
 
@@ -1281,22 +1302,20 @@ def _rough(e: _Emit, f, sharp: str, diffuse_normal: str) -> str:
     if fo == 0:
         return sharp
     lf = float_literal(fo)
-    return f"(1.0 - {lf}) * {sharp} + {lf} * matc_irradiance({diffuse_normal}, {lf})"
+    return f"(1.0 - {lf}) * {sharp} + {lf} * {_irradiance(e, diffuse_normal, lf)}"
 
 
 def _reflection(e: _Emit, f) -> str:
-    _env_uniforms(e)
-    sharp = "matc_environment(matc_reflect(s.normal, s.eye))"
+    e.needs.helper("matc_reflect")
+    sharp = _environment(e, "matc_reflect(s.normal, s.eye)")
     return e.local(f, _rough(e, f, sharp, "s.normal"))
 
 
 def _transparency(e: _Emit, f) -> str:
-    import math
-    _env_uniforms(e)
     ior = f.refraction_index
     eta = 1.0 / ior if (ior == ior and 0.0 < ior < math.inf) else 1.0
     e.needs.helper("matc_refract")
-    sharp = f"matc_environment(matc_refract(s.normal, s.eye, {float_literal(eta)}))"
+    sharp = _environment(e, f"matc_refract(s.normal, s.eye, {float_literal(eta)})")
     return e.local(f, _rough(e, f, sharp, "-s.normal"))
 
 

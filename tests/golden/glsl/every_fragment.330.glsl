@@ -26,7 +26,6 @@ uniform int matc_env_kind = 0;
 uniform vec3 matc_env_color = vec3(0.2, 0.2, 0.2);
 uniform vec3 matc_env_zenith = vec3(0.6, 0.7, 0.9);
 uniform vec3 matc_env_ground = vec3(0.2, 0.18, 0.15);
-uniform sampler2D matc_env_image;
 uniform vec3 matc_env_irradiance = vec3(0.0, 0.0, 0.0);
 
 // Blender FADE: A*c + B*(1 - c), but exactly A where c == 1 and exactly B where
@@ -70,11 +69,6 @@ vec3 matc_maximum(vec3 a, vec3 b)
 float matc_relu(float x)
 {
     return isnan(x) ? x : (x > 0.0 ? x : 0.0);
-}
-
-vec3 matc_relu3(vec3 x)
-{
-    return vec3(matc_relu(x.x), matc_relu(x.y), matc_relu(x.z));
 }
 
 // a.b summed left to right (dot() may be fused or reordered).
@@ -168,6 +162,7 @@ vec4 matc_sample4(sampler2D img, float u, float v, bool filtered, bool clamp_v)
     return r;
 }
 
+
 // A texture fragment: components of the RGBA bitmap per channel (-1: none, 0).
 vec3 matc_sample(sampler2D img, float u, float v, bool filtered, ivec3 comps)
 {
@@ -176,68 +171,6 @@ vec3 matc_sample(sampler2D img, float u, float v, bool filtered, ivec3 comps)
     vec4 t = matc_sample4(img, u, v, filtered, false);
     return vec3(comps.x < 0 ? 0.0 : t[comps.x], comps.y < 0 ? 0.0 : t[comps.y],
                 comps.z < 0 ? 0.0 : t[comps.z]);
-}
-
-// atan2 and asin to about 2e-7 (Cephes' float kernels): GLSL's built-ins are
-// only required to be within a few 1e-3 and are, on some drivers, which moves
-// environment look-ups by a fraction of a texel.
-float matc_atan1(float x)       // |x| <= 1
-{
-    MATC_PRECISE float r;
-    float off = 0.0;
-    MATC_PRECISE float y = x;
-    if (x > 0.41421356) {
-        y = (x - 1.0) / (x + 1.0);
-        off = 0.7853982;
-    }
-    MATC_PRECISE float z = y * y;
-    r = (((0.0805374449538 * z - 0.138776856032) * z + 0.199777106478) * z - 0.333329491539) * z * y + y;
-    return off + r;
-}
-
-float matc_atan2(float y, float x)
-{
-    float ax = abs(x), ay = abs(y);
-    if (ax == 0.0 && ay == 0.0)
-        return (floatBitsToInt(x) < 0 ? 3.1415927 : 0.0) * (floatBitsToInt(y) < 0 ? -1.0 : 1.0);
-    MATC_PRECISE float a = ay <= ax ? matc_atan1(ay / ax) : 1.5707964 - matc_atan1(ax / ay);
-    if (x < 0.0)
-        a = 3.1415927 - a;
-    return y < 0.0 || (y == 0.0 && floatBitsToInt(y) < 0) ? -a : a;
-}
-
-float matc_asin(float x)
-{
-    float ax = abs(x);
-    MATC_PRECISE float z, t;
-    bool big = ax > 0.5;
-    if (big) {
-        z = 0.5 * (1.0 - ax);
-        t = sqrt(z);
-    } else {
-        z = ax * ax;
-        t = ax;
-    }
-    MATC_PRECISE float r = ((((0.042163199048 * z + 0.024181311049) * z + 0.045470025998) * z
-                            + 0.074953002686) * z + 0.16666752422) * z * t + t;
-    if (big)
-        r = 1.5707964 - 2.0 * r;
-    return x < 0.0 ? -r : r;
-}
-
-// What the environment shows along unit direction d.
-vec3 matc_environment(vec3 d)
-{
-    if (matc_env_kind == 0)
-        return matc_env_color;
-    if (matc_env_kind == 1) {
-        MATC_PRECISE float t = (1.0 + d.z) * 0.5;
-        MATC_PRECISE vec3 r = matc_env_ground + (matc_env_zenith - matc_env_ground) * t;
-        return r;
-    }
-    MATC_PRECISE float u = 0.5 + matc_atan2(d.y, d.x) * 0.15915494;
-    MATC_PRECISE float v = 0.5 + matc_asin(clamp(d.z, -1.0, 1.0)) * 0.31830987;
-    return matc_sample4(matc_env_image, u, v, true, true).rgb;
 }
 
 // Ambient light at normal n: the environment's cosine-weighted mean over the
@@ -255,13 +188,6 @@ vec3 matc_irradiance(vec3 n, float f)
     return matc_env_irradiance;
 }
 
-// The view direction e mirrored about n.
-vec3 matc_reflect(vec3 n, vec3 e)
-{
-    MATC_PRECISE float ne = matc_dot(n, e);
-    MATC_PRECISE vec3 r = 2.0 * ne * n - e;
-    return r;
-}
 
 // Noise tables: matc/noise.py (Perlin's improved-noise permutation and gradients).
 const int matc_perm[256] = int[256](
