@@ -72,41 +72,6 @@ def _compile(source: str, timings: Optional[Timings]):
     return ctx, shader
 
 
-def run_points(source: str, points, stride: int, timings: Optional[Timings] = None):
-    """Run a ``points``-form shader over ``points`` ((N, stride) float32 surface
-    records, laid out as its interface says); returns (N, 3) float32 values."""
-    import numpy as np
-
-    pts = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, stride)
-    n = pts.shape[0]
-    out = np.empty((n, 3), dtype=np.float32)
-    if n == 0:
-        return out
-    ctx, shader = _compile(source, timings)
-    t0 = time.perf_counter()
-    # Bounded buffers: dispatch in chunks (also keeps each dispatch short, which
-    # drivers with a watchdog need).
-    chunk = 1 << 20
-    bin_ = ctx.buffer(reserve=min(n, chunk) * stride * 4)
-    bout = ctx.buffer(reserve=min(n, chunk) * 12)
-    try:
-        bin_.bind_to_storage_buffer(0)
-        bout.bind_to_storage_buffer(1)
-        for s in range(0, n, chunk):
-            e = min(n, s + chunk)
-            bin_.write(pts[s:e].tobytes())
-            shader["matc_count"] = e - s
-            shader.run((e - s + 63) // 64)
-            out[s:e] = np.frombuffer(bout.read(size=(e - s) * 12), dtype=np.float32).reshape(-1, 3)
-    finally:
-        bin_.release()
-        bout.release()
-        shader.release()
-    if timings is not None:
-        timings.run_s += time.perf_counter() - t0
-    return out
-
-
 # --------------------------------------------------------------------------- materials
 
 _PROGRAMS: dict = {}     # shader source -> compiled ComputeShader (bakes run band after band)

@@ -394,3 +394,64 @@ def test_cli_bake_engine_gl(tmp_path):
         out[engine] = buf.get_pixels(oiio.FLOAT)
     assert out["gl"].shape == (32, 48, 3)
     assert_close(out["gl"], out["numpy"], "matc bake --engine gl")
+
+
+# --------------------------------------------------------------------------- the fragment form, drawn
+
+def _vertex_shader(version: str, inputs) -> str:
+    """One GL point per surface point: each fragment gets its vertex's values
+    unchanged (a point has nothing to interpolate)."""
+    lines = [f"#version {version} core", "in vec2 harness_clip;"]
+    body = ["    gl_Position = vec4(harness_clip, 0.0, 1.0);", "    gl_PointSize = 1.0;"]
+    for k, item in enumerate(inputs):
+        lines.append(f"in {item['type']} harness_{item['member']};")
+        loc = f"layout(location = {item['location']}) " if item["location"] is not None else ""
+        lines.append(f"{loc}out {item['type']} {item['name']};")
+        body.append(f"    {item['name']} = harness_{item['member']};")
+    return "\n".join(lines + ["void main()", "{", *body, "}", ""])
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize("name", ["marble", "glass", "toon"])
+def test_fragment_form_draws_the_evaluator_values(name, version):
+    require_gl()
+    from matc.gl_engine import _records, gl_context
+    program = _stdlib(ROOT / "stdlib_materials" / f"{name}.mat")
+    (m,) = program.materials
+    ctx = BakeContext()
+    res = emit_glsl(program, version=version, form="fragment", context=ctx)
+    inputs = res.interface["fragment"]["inputs"]
+    gl = gl_context()
+    prog = gl.program(vertex_shader=_vertex_shader(version, inputs), fragment_shader=res.source)
+    for u in res.interface["uniforms"]:          # what the initialisers say, set as an engine would
+        if u["value"] is not None and u["name"] in prog:
+            v = u["value"]
+            prog[u["name"]].value = [tuple(x) for x in v] if u["array"] else (tuple(v) if isinstance(v, list) else v)
+    w, h = 29, 17
+    pts = plane_points(w, h, context=ctx)
+    ref = evaluate(m, "color", "front", points=pts, context=ctx)
+    layers = {l["member"]: l["layer"] for l in res.interface["layers"]}
+    layout = [{"member": i["member"], "floats": 3, "layer": layers.get(i["member"])} for i in inputs]
+    rec = _records(m, pts, ctx, layout, w * h)
+    i = np.arange(w * h)
+    clip = np.stack([((i % w) + 0.5) / w * 2 - 1, ((i // w) + 0.5) / h * 2 - 1], axis=1).astype(np.float32)
+    vbo = gl.buffer(np.concatenate([clip, rec], axis=1).astype(np.float32).tobytes())
+    # attributes the material does not read are compiled out: skip their bytes
+    used = [f"harness_{item['member']}" in prog for item in inputs]
+    names = ["harness_clip"] + [f"harness_{item['member']}" for item, u in zip(inputs, used) if u]
+    fmt = "2f " + " ".join("3f" if u else "12x" for u in used)
+    attrs = [(vbo, fmt, *names)]
+    vao = gl.vertex_array(prog, attrs)
+    tex = gl.texture((w, h), 4, dtype="f4")
+    fbo = gl.framebuffer(color_attachments=[tex])
+    try:
+        fbo.use()
+        fbo.clear(0.0, 0.0, 0.0, 0.0)
+        import moderngl
+        vao.render(moderngl.POINTS)
+        got = np.frombuffer(fbo.read(components=4, dtype="f4"), dtype=np.float32).reshape(h * w, 4)
+    finally:
+        for o in (vao, vbo, fbo, tex, prog):
+            o.release()
+    assert np.all(got[:, 3] == 1.0), "every point drew"
+    assert_close(got[:, :3], ref, f"{name} fragment form {version}")

@@ -1227,7 +1227,9 @@ def _uniform(e: _Emit, name: str, gtype: str, meaning: str, value=None, array: i
 def _lights_uniforms(e: _Emit):
     from ..context import normalize
     ctx = _scene(e.context)
-    lights = list(ctx.lights)[:MAX_LIGHTS]
+    if len(ctx.lights) > MAX_LIGHTS:
+        raise _usage(f"the GLSL interface holds {MAX_LIGHTS} lights; the context has {len(ctx.lights)}")
+    lights = list(ctx.lights)
     vecs, cols = [], []
     for li in lights:
         v = normalize(li.vector, "light direction") if li.kind == "directional" else li.vector
