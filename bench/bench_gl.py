@@ -40,7 +40,7 @@ def main() -> int:
     from matc.backends.glsl import emit_glsl
     from matc.compiler import compile_paths
     from matc.context import BakeContext
-    from matc.gl_engine import GlUnavailable, Timings, _compile, bake_image_gl, gl_context
+    from matc.gl_engine import GlUnavailable, _compile, bake_image_gl, gl_context
     from matc.ir import Program
 
     try:

@@ -165,6 +165,11 @@ def test_helpers_once_for_many_materials():
     assert "matc_second_color_front" in src and "matc_all_of_it_color_front" in src
 
 
+def test_fragment_form_of_a_back_only_output_discards_front_faces():
+    src = emit_glsl(_program(View(), Output("color", None, 1)), form="fragment").source
+    assert "    if (gl_FrontFacing)\n        discard;" in src and "matc_m_color_back(s)" in src
+
+
 def test_back_equal_to_front_calls_front():
     p = _program(View(), Output("color", 1, 1))
     src = emit_glsl(p).source
@@ -213,7 +218,8 @@ def test_deterministic():
     (dict(version="300"), "not supported"),
     (dict(form="vertex"), "not one of"),
     (dict(form="compute", version="330"), "compute shaders need GLSL 430"),
-    (dict(form="fragment", output="audio"), "no 'audio' output"),
+    (dict(form="points", version="330"), "compute shaders need GLSL 430"),
+    (dict(form="fragment", output="audio"), "no 'audio' output with a linked side"),
     (dict(form="compute", side="back"), "back side"),
     (dict(material="nope"), "no material 'nope'"),
 ])

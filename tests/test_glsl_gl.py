@@ -12,7 +12,6 @@ promise IEEE NaN and infinity arithmetic, and drivers fold x * 0.0 to 0.0
 cases that do carry through on llvmpipe."""
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +23,7 @@ from matc.backends.glsl import FORMS, VERSIONS, emit_glsl
 from matc.compiler import compile_paths
 from matc.context import BakeContext, Environment, LightSource
 from matc.evaluate import evaluate, plane_points
-from matc.ir import (Geometry, Material, Output, Program, Texture, FragmentType)
+from matc.ir import Geometry, Material, Program, Texture
 
 ROOT = Path(__file__).resolve().parent.parent
 STDLIB = sorted(p for p in (ROOT / "stdlib_materials").glob("*.mat") if p.name != "common.mat")

@@ -386,7 +386,7 @@ EMITTERS: dict[FragmentType, Callable] = {
 # --------------------------------------------------------------------------- the interface
 
 #: MatcSurface's fixed members, always present (so an engine's binding code does
-#: not change with the material), then one float per geometry layer read.
+#: not change with the material), then one vec3 per geometry layer read.
 SURFACE_MEMBERS = (
     ("position", "vec3", "surface position (the evaluator's points['position'])"),
     ("normal", "vec3", "unit shading normal of the side being shaded (flipped on back faces)"),
@@ -466,15 +466,16 @@ def _usage(msg: str) -> MatcError:
     return MatcError([diag("E901", msg)])
 
 
-def _chosen_sides(program: Program, form: str, material, output, side) -> list[str]:
-    """Function names a complete shader calls: the asked side (and, for the
-    fragment form, the other side of the same output where there is one)."""
+def _chosen_sides(program: Program, form: str, material, output, side) -> tuple[str, list[str]]:
+    """(material, function names) of a complete shader: the asked side, or for
+    the fragment form both sides of the output (whichever it links)."""
     have = [(m.name, label, sd, same) for m, label, sd, _, same in _sides(program)
             if (material is None or m.name == material) and label == output]
-    names = [n for n, _, sd, _ in have if sd == side]
+    names = [n for n, _, sd, _ in have if sd == side or form == "fragment"]
     if not names:
         what = f"material '{material}'" if material else "the program"
-        raise _usage(f"{what} has no {output!r} output with a {side} side to build a complete "
+        which = "a linked side" if form == "fragment" else f"a {side} side"
+        raise _usage(f"{what} has no {output!r} output with {which} to build a complete "
                      f"{form} shader from")
     mat = names[0]
     keep = []
@@ -492,17 +493,21 @@ def emit_glsl(program: Program, *, version: str = "450", form: str = "functions"
               context=None) -> GlslResult:
     """GLSL for ``program``.  ``form``: ``functions`` (every output side of every
     material), ``fragment`` (a complete fragment shader drawing ``material``'s
-    ``output``, front and back faces chosen by gl_FrontFacing) or ``compute`` (a
+    ``output``, front and back faces chosen by gl_FrontFacing), ``compute`` (a
     complete compute shader baking ``material``'s ``output``/``side`` into an
-    rgba32f image; GLSL 4.30 and later).  ``material`` defaults to the first
-    that has the output.  ``alternative``: which path of every alternative
-    fragment is emitted ("a" or "b").  Raises MatcError (E901) for requests
-    that cannot be met."""
+    rgba32f image) or ``points`` (a compute shader over a buffer of surfaces);
+    the last two need GLSL 4.30.  ``material`` defaults to the first that has
+    the output.  ``context`` (a matc.context.BakeContext, default the default
+    one) gives the uniforms' initial values, the compute form's layer sources
+    and which path each alternative takes; ``alternative`` ("a" or "b")
+    overrides its choice for every alternative.  Raises MatcError (E901) for
+    requests that cannot be met, E700 for a layer the compute form's context
+    lacks."""
     if version not in VERSIONS:
         raise _usage(f"GLSL version {version} is not supported (use one of {', '.join(VERSIONS)})")
     if form not in FORMS:
         raise _usage(f"GLSL form {form!r} is not one of {', '.join(FORMS)}")
-    if form == "compute" and int(version) < COMPUTE_MIN_VERSION:
+    if form in ("compute", "points") and int(version) < COMPUTE_MIN_VERSION:
         raise _usage(f"compute shaders need GLSL {COMPUTE_MIN_VERSION} or later; use "
                      f"--glsl-version 450, or --glsl-form fragment with {version}")
     if side not in ("front", "back"):
@@ -520,8 +525,7 @@ def emit_glsl(program: Program, *, version: str = "450", form: str = "functions"
         target, keep = _chosen_sides(program, form, material, output, side)
         program = Program(tuple(m for m in program.materials if m.name == target), program.source)
     functions, needs = _functions(program, context, keep)
-    return _assemble(program, version, form, functions, needs, target, output, side,
-                     alternative, source_name, context)
+    return _assemble(version, form, functions, needs, output, side, source_name, context)
 
 
 # --------------------------------------------------------------------------- assembly
@@ -536,7 +540,7 @@ def _struct(members) -> str:
     return "struct MatcSurface\n{\n" + "\n".join(lines) + "\n};\n"
 
 
-def _fragment_main(version, members, functions, target, output):
+def _fragment_main(version, members, functions, output):
     loc = int(version) >= 410       # explicit input locations: GLSL 4.10 (separate shader objects)
     decls, inputs, assigns = [], [], []
     for k, (n, t, _) in enumerate(members):
@@ -679,8 +683,7 @@ void main()
     return src, info
 
 
-def _assemble(program, version, form, functions, needs, target, output, side, alternative,
-              source_name, context=None) -> GlslResult:
+def _assemble(version, form, functions, needs, output, side, source_name, context) -> GlslResult:
     from .. import __version__
     members = _surface_members(needs)
     parts = []
@@ -713,7 +716,7 @@ def _assemble(program, version, form, functions, needs, target, output, side, al
                        "returns": "vec3", "same_as": sf.same_as} for sf, _ in functions],
     }
     if form == "fragment":
-        src, info = _fragment_main(version, members, functions, target, output)
+        src, info = _fragment_main(version, members, functions, output)
         parts.append(src)
         interface["fragment"] = info
     elif form == "points":
