@@ -5,6 +5,7 @@ Python recursion, so a chain of 100k fragments is as safe as a chain of three.
 """
 from __future__ import annotations
 
+import dataclasses
 from collections import deque
 
 from ..diagnostics import Diagnostic, Note, diag
@@ -22,17 +23,42 @@ def is_id(value) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
+_LINK_FIELDS: dict[type, tuple[str, ...]] = {}
+
+
+def link_fields(frag) -> tuple[str, ...]:
+    """The names of ``frag``'s link fields (cached per class: the passes ask once
+    per fragment, 100k times on a big graph)."""
+    cls = type(frag)
+    names = _LINK_FIELDS.get(cls)
+    if names is None:
+        names = ref_fields(cls) if isinstance(frag, Fragment) else ()
+        _LINK_FIELDS[cls] = names
+    return names
+
+
 def links(frag) -> list[int]:
     """The ids ``frag`` links to, in field order (repeats kept), skipping ``None``
     and values that cannot be ids; the validator reports those."""
-    if not isinstance(frag, Fragment):
-        return []
     out = []
-    for name in ref_fields(frag):
+    for name in link_fields(frag):
         r = getattr(frag, name)
-        if r is not None and is_id(r):
+        if r is not None and (type(r) is int or is_id(r)):
             out.append(r)
     return out
+
+
+def relink(frag, mapping: dict):
+    """``ir.remap_refs`` for the passes' hot loops: the same fragment object when
+    no link is in ``mapping``."""
+    changes = None
+    for name in link_fields(frag):
+        r = getattr(frag, name)
+        if r is not None and (type(r) is int or is_id(r)) and r in mapping:
+            if changes is None:
+                changes = {}
+            changes[name] = mapping[r]
+    return dataclasses.replace(frag, **changes) if changes else frag
 
 
 def successors(material: Material) -> dict[int, list[int]]:

@@ -35,10 +35,9 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from ..ir import (Blender, BlendType, Clamp, Color, Fragment, Material, Matrix, Output, ref_fields,
-                  remap_refs)
+from ..ir import Blender, BlendType, Clamp, Color, Fragment, Material, Matrix, Output
 from ..semantics import RULES, SCALAR, clamp as clamp_value, constant_value, matrix_rows
-from .cycles import topological_order
+from .cycles import link_fields, relink, topological_order
 
 _ONE = (1.0, 1.0, 1.0)
 _IDENTITY_ROWS = (((0, 1.0),), ((1, 1.0),), ((2, 1.0),))
@@ -73,7 +72,7 @@ def _read_inputs(frag) -> tuple[str, ...]:
         return ("data_a", "data_b")
     if isinstance(frag, Matrix) and not any(matrix_rows(frag)):
         return ()
-    return ref_fields(frag)
+    return link_fields(frag)
 
 
 def _identity_target(frag, const):
@@ -125,7 +124,7 @@ def fold_constants_counted(material: Material) -> tuple[Material, FoldStats]:
     for fid in topological_order(material):
         if not isinstance(frags[fid], Fragment):
             continue
-        frag = remap_refs(frags[fid], alias)
+        frag = relink(frags[fid], alias)
         if isinstance(frag, Color):
             const[fid] = frag.rgb
             new[fid] = frag
@@ -153,7 +152,7 @@ def fold_constants_counted(material: Material) -> tuple[Material, FoldStats]:
         new[fid] = frag
     if n_const + n_ident + n_clamp == 0:
         return material, FoldStats()
-    out = {fid: new[fid] if fid in new else remap_refs(f, alias) for fid, f in frags.items()}
+    out = {fid: new[fid] if fid in new else relink(f, alias) for fid, f in frags.items()}
     bindings = tuple(b if b.fragment not in alias else dataclasses.replace(b, fragment=alias[b.fragment])
                      for b in material.bindings)
     folded = dataclasses.replace(material, fragments=out, bindings=bindings)

@@ -12,8 +12,28 @@ from __future__ import annotations
 
 import dataclasses
 
-from ..ir import Fragment, Material, Output, fragment_key, remap_refs
-from .cycles import topological_order
+from ..ir import REF, Fragment, Material, Output, fragment_key, wire_fields
+from .cycles import relink, topological_order
+
+
+_REF_SLOTS: dict[type, tuple[int, ...]] = {}
+
+
+def _key(frag, cls: dict) -> tuple:
+    """``fragment_key(remap_refs(frag, cls))`` without building the remapped copy:
+    the key holds each field at its wire position, after the type."""
+    key = fragment_key(frag)
+    slots = _REF_SLOTS.get(type(frag))
+    if slots is None:
+        slots = _REF_SLOTS[type(frag)] = tuple(i + 1 for i, wf in enumerate(wire_fields(frag)) if wf.kind == REF)
+    if not slots:
+        return key
+    k = list(key)
+    for i in slots:
+        r = k[i]
+        if type(r) is int and r in cls:
+            k[i] = cls[r]
+    return tuple(k)
 
 
 def equivalence_classes(material: Material) -> dict[int, int]:
@@ -27,7 +47,10 @@ def equivalence_classes(material: Material) -> dict[int, int]:
         if isinstance(frag, Output) or not isinstance(frag, Fragment):
             cls[fid] = fid
             continue
-        cls[fid] = first.setdefault(fragment_key(remap_refs(frag, cls)), fid)
+        try:
+            cls[fid] = first.setdefault(_key(frag, cls), fid)
+        except TypeError:  # an unhashable field value: only the validator's business
+            cls[fid] = fid
     rep_of_class: dict[int, int] = {}
     rep: dict[int, int] = {}
     for fid in frags:
@@ -43,7 +66,7 @@ def merge_identical(material: Material) -> Material:
     moved = {fid: r for fid, r in rep.items() if r != fid}
     if not moved:
         return material
-    frags = {fid: remap_refs(f, moved) for fid, f in material.fragments.items() if fid not in moved}
+    frags = {fid: relink(f, moved) for fid, f in material.fragments.items() if fid not in moved}
     bindings = tuple(dataclasses.replace(b, fragment=moved[b.fragment]) if b.fragment in moved else b
                      for b in material.bindings)
     return dataclasses.replace(material, fragments=frags, bindings=bindings)

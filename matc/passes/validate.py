@@ -68,6 +68,16 @@ def _show(v) -> str:
     return text if len(text) <= 40 else text[:37] + "..."
 
 
+_ENUM_VALUES: dict = {}
+
+
+def _enum_values(enum) -> frozenset:
+    got = _ENUM_VALUES.get(enum)
+    if got is None:
+        got = _ENUM_VALUES[enum] = frozenset(int(m) for m in enum)
+    return got
+
+
 def _enum_choices(enum) -> str:
     return ", ".join(f"{m.name.lower()} ({int(m)})" for m in enum)
 
@@ -92,8 +102,27 @@ class _Checker:
         if not isinstance(frag, Fragment) or type(frag) not in FRAGMENT_CLASSES.values():
             self.report("E200", fid, frag, f"{_show(frag)} is not a fragment")
             return
+        frags = self.frags
         for wf in wire_fields(frag):
-            self.field(fid, frag, wf, getattr(frag, wf.name))
+            v = getattr(frag, wf.name)
+            # Fast paths for the common, valid case: a big graph is 100k of these.
+            kind = wf.kind
+            if kind == REF:
+                if v is None or (type(v) is int and v in frags and type(frags[v]) is not Output):
+                    continue
+            elif kind == REAL:
+                if type(v) is float and wf.name not in _RANGES:
+                    continue
+            elif kind == NAME:
+                if type(v) is str and len(v) <= NAME_MAX_BYTES and v.isascii() and "\0" not in v:
+                    continue
+            elif kind == ENUM:
+                if type(v) is wf.enum:
+                    continue
+            elif kind == BOOL:
+                if v is True or v is False:
+                    continue
+            self.field(fid, frag, wf, v)
         self.links(fid, frag)
 
     def field(self, fid, frag, wf, v):
@@ -112,7 +141,7 @@ class _Checker:
             elif isinstance(v, IntEnum) and not isinstance(v, wf.enum):
                 self.report("E200", fid, frag, f"{where} holds {type(v).__name__}.{v.name}, not a "
                                                f"{wf.enum.__name__}")
-            elif v not in {int(m) for m in wf.enum}:
+            elif v not in _enum_values(wf.enum):
                 self.report("E201", fid, frag,
                             f"{where} is {int(v)}, which the protocol does not define; "
                             f"it must be one of {_enum_choices(wf.enum)}")
