@@ -213,3 +213,9 @@ def test_deep_nesting_does_not_recurse_out():
           " + ".join(["1"] * 10000) + ") }"
     mats, diags = run_deep(lower, src)
     assert diags == [] and len(mats[0].fragments) > 20000
+
+
+@pytest.mark.parametrize("src", ["materialm { output color(1) }", "fnf(x) = x", "importx \"a.mat\""])
+def test_keywords_end_at_a_word_boundary(src):
+    _, diags = parse(src, "k.mat")
+    assert codes(diags) == ["E100"]

@@ -179,7 +179,7 @@ def _parser() -> Lark:
             cache = str(cache_dir / "grammar.lark-cache")
         except OSError:
             cache = os.path.join(tempfile.gettempdir(), "matc-grammar.lark-cache")
-        kw = dict(parser="lalr", lexer="contextual", maybe_placeholders=True,
+        kw = dict(parser="lalr", lexer="basic", maybe_placeholders=True,
                   transformer=_BUILDER, propagate_positions=False)
         path = grammar_path()
         text = path.read_text(encoding="utf-8")
