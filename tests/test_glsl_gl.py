@@ -12,6 +12,7 @@ promise IEEE NaN and infinity arithmetic, and drivers fold x * 0.0 to 0.0
 cases that do carry through on llvmpipe."""
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +28,6 @@ from matc.ir import Geometry, Material, Program, Texture
 
 ROOT = Path(__file__).resolve().parent.parent
 STDLIB = sorted(p for p in (ROOT / "stdlib_materials").glob("*.mat") if p.name != "common.mat")
-GOLDEN_GLSL = ROOT / "tests" / "golden" / "glsl"
 TOL = 1e-5
 
 
@@ -37,11 +37,15 @@ def _stdlib(path) -> Program:
     return res.program
 
 
+@functools.lru_cache(maxsize=None)
 def _golden_programs() -> dict[str, Program]:
+    """Every golden program: the wire goldens, and the golden .mat and JSON files."""
     from test_wire import golden_programs
     out = {name: prog for name, (prog, _) in golden_programs().items()}
-    for p in sorted(GOLDEN_GLSL.glob("*.mat")):
-        out[f"glsl-{p.stem}"] = _stdlib(p)
+    golden = ROOT / "tests" / "golden"
+    for kind, pattern in (("glsl", "glsl/*.mat"), ("import", "import/*.mat"), ("json", "json/*.json")):
+        for p in sorted(golden.glob(pattern)):
+            out[f"{kind}-{p.stem}"] = _stdlib(p)
     return out
 
 
