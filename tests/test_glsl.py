@@ -347,3 +347,16 @@ def test_noise_constants_are_read_from_noise_module():
         assert k[name] == getattr(noise, name), name
     src = emit_glsl(_everything()).source
     assert ", ".join(str(v) for v in noise.PERM[:16]) in src
+
+
+def test_interface_follows_its_schema():
+    import jsonschema
+    from matc.backends.glsl import INTERFACE_SCHEMA
+    jsonschema.Draft202012Validator.check_schema(INTERFACE_SCHEMA)
+    v = jsonschema.Draft202012Validator(INTERFACE_SCHEMA)
+    for path in GOLDEN_SOURCES:
+        program = _golden_program(path)
+        for form in FORMS:
+            res = emit_glsl(program, form=form, context=_golden_context())
+            errors = [e.message for e in v.iter_errors(json.loads(json.dumps(res.interface)))]
+            assert not errors, (path.name, form, errors)

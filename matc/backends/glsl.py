@@ -731,6 +731,46 @@ def _assemble(version, form, functions, needs, output, side, source_name, contex
     return GlslResult("\n".join(parts), interface)
 
 
+#: JSON Schema (draft 2020-12) of the interface JSON, version INTERFACE_VERSION;
+#: matc-glsl(7) says what each key means.
+_NAME = {"type": "string", "pattern": "^[A-Za-z_][A-Za-z0-9_]*$"}
+INTERFACE_SCHEMA = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": "matc GLSL interface",
+    "type": "object",
+    "required": ["matc_glsl_interface", "glsl_version", "form", "alternative", "precise_macro",
+                 "surface", "layers", "uniforms", "functions"],
+    "properties": {
+        "matc_glsl_interface": {"const": INTERFACE_VERSION},
+        "glsl_version": {"enum": [f"{v} core" for v in VERSIONS]},
+        "form": {"enum": list(FORMS)},
+        "alternative": {"enum": ["a", "b"]},
+        "precise_macro": {"const": "MATC_PRECISE"},
+        "surface": {"type": "object", "required": ["struct", "members"], "properties": {
+            "struct": {"const": "MatcSurface"},
+            "members": {"type": "array", "minItems": 4, "items": {
+                "type": "object", "required": ["name", "type", "meaning"],
+                "properties": {"name": _NAME, "type": {"enum": ["vec3"]}, "meaning": {"type": "string"}}}}}},
+        "layers": {"type": "array", "items": {"type": "object", "required": ["layer", "member"],
+                                              "properties": {"layer": {"type": "string"}, "member": _NAME}}},
+        "uniforms": {"type": "array", "items": {
+            "type": "object", "required": ["name", "type", "array", "meaning", "value"],
+            "properties": {"name": _NAME, "type": {"enum": ["int", "vec3", "vec4", "sampler2D"]},
+                           "array": {"type": ["integer", "null"]}, "meaning": {"type": "string"},
+                           "value": {"type": ["integer", "array", "null"]}}}},
+        "functions": {"type": "array", "items": {
+            "type": "object", "required": ["material", "output", "side", "name", "returns", "same_as"],
+            "properties": {"material": {"type": "string"}, "output": {"type": "string"},
+                           "side": {"enum": ["front", "back"]}, "name": _NAME, "returns": {"const": "vec3"},
+                           "same_as": {"anyOf": [_NAME, {"type": "null"}]}}}},
+        "fragment": {"type": "object", "required": ["inputs", "output", "draws"]},
+        "compute": {"type": "object", "required": ["local_size", "image", "uniforms", "side", "function"]},
+        "points": {"type": "object", "required": ["local_size", "points", "values", "count_uniform",
+                                                  "function"]},
+    },
+    "additionalProperties": False,
+}
+
 def interface_json(result: GlslResult) -> str:
     return json.dumps(result.interface, indent=2, sort_keys=False) + "\n"
 
