@@ -108,7 +108,8 @@ class BakeContext:
             "lights": [{"type": l.kind, "vector": list(l.vector), "color": list(l.color)} for l in self.lights],
             "environment": {k: (list(v) if isinstance(v, tuple) else v)
                             for k, v in dataclasses.asdict(self.environment).items() if v is not None},
-            "bitmaps": {str(k): v for k, v in sorted(self.bitmaps.items())},
+            "bitmaps": {str(k): (v if isinstance(v, str) else getattr(v, "path", str(v)))
+                        for k, v in sorted(self.bitmaps.items())},
             "alternative": self.alternative,
             "alternatives": {str(k): v for k, v in sorted(self.alternatives.items(), key=lambda kv: str(kv[0]))},
             "time": self.time, "animations": {k: list(v) for k, v in sorted(self.animations.items())},

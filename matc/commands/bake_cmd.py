@@ -120,8 +120,10 @@ def command(file, out, material, label, side, size, samples, precision, fmt, eng
                 else:
                     new[name] = src
             ch["layers"] = new
-        if bitmaps:
-            ch["bitmaps"] = {**ctx.bitmaps, **dict(ctxmod.parse_bitmap(b) for b in bitmaps)}
+        vml_bitmaps = _vml_bitmaps(file, input_format)
+        if bitmaps or vml_bitmaps:
+            # A VML scene carries its bitmap nodes; --bitmap still overrides them.
+            ch["bitmaps"] = {**vml_bitmaps, **ctx.bitmaps, **dict(ctxmod.parse_bitmap(b) for b in bitmaps)}
         if lights:
             ch["lights"] = tuple(l for l in (ctxmod.parse_light(s) for s in lights) if l is not None)
         if environment:
@@ -163,6 +165,31 @@ def command(file, out, material, label, side, size, samples, precision, fmt, eng
         ds = list(e.diagnostics)
         raise SystemExit(1 if has_errors(ds) and not any(d.code in ("E900", "E901", "E702", "E703") for d in ds)
                          else 2)
+
+
+def _vml_bitmaps(file: str, input_format: str) -> dict:
+    """The bitmap nodes of a VML input, as images the evaluator reads (the same
+    pixels `matc import` writes out as EXR)."""
+    from ..inputs import sniff
+    if file == "-" or input_format not in ("auto", "vml"):
+        return {}
+    try:
+        with open(file, "rb") as f:
+            data = f.read()
+    except OSError:
+        return {}
+    if input_format == "auto" and sniff(file, data) != "vml":
+        return {}
+    from ..evaluate import Image
+    from ..frontend.vml import load_vml_scene
+    out = {}
+    for node, bm in sorted(load_vml_scene(data, file).bitmaps.items()):
+        try:
+            px, channels = bm.image(0)
+        except (ValueError, IndexError, KeyError):   # an empty or ragged bitmap: reported by the reader
+            continue
+        out[node] = Image(f"{file}#n{node}", px, tuple(channels))
+    return out
 
 
 def diag_usage(msg):
