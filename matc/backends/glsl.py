@@ -208,7 +208,6 @@ class Needs:
     only that is declared."""
     helpers: dict = field(default_factory=dict)        # name -> None (ordered set)
     layers: dict = field(default_factory=dict)         # layer name -> None
-    surface: dict = field(default_factory=dict)        # fixed MatcSurface member -> None
     uniforms: dict = field(default_factory=dict)       # uniform name -> declaration info
     bitmaps: dict = field(default_factory=dict)        # bitmap node id -> None
 
