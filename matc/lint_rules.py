@@ -84,7 +84,7 @@ def _dead(material: Material, alive: set[int]) -> list[Diagnostic]:
     seen: set[int] = set()
 
     def mark(root):
-        # iterative: how many not-yet-reported dead fragments hang off this root
+        # iterative: how many dead fragments this root uses that no earlier root reported
         count, stack = 0, [root]
         while stack:
             fid = stack.pop()
@@ -101,8 +101,8 @@ def _dead(material: Material, alive: set[int]) -> list[Diagnostic]:
         if fid in seen:
             continue
         n = mark(fid)
-        tail = ("" if n == 0 else ", nor is the fragment that only it uses" if n == 1
-                else f", nor are the {n} fragments that only it uses")
+        tail = ("" if n == 0 else ", nor is the fragment it uses" if n == 1
+                else f", nor are the {n} fragments it uses")
         out.append(diag("W400", f"{describe(fid, frags[fid])} is not used by any output{tail}; "
                                 f"remove it, or link it to an output", getattr(frags[fid], "span", None)))
     return out
@@ -192,18 +192,17 @@ def _outputs(material: Material) -> list[Diagnostic]:
         if isinstance(label, str) and label not in OUTPUT_LABELS:
             guess = closest_name(label, OUTPUT_LABELS, 2)
             hint = f"; did you mean '{guess}'?" if guess else ""
-            out.append(diag("W405", f"{describe(fid, f)}: label '{label}' is not one of "
-                                    f"{', '.join(OUTPUT_LABELS)}, so renderers may ignore it{hint}", f.span))
+            out.append(diag("W405", f"output label '{label}' is not one of {', '.join(OUTPUT_LABELS)}, "
+                                    f"so renderers may ignore it{hint}", f.span))
         if f.front is None and f.back is None:
-            out.append(diag("W406", f"{describe(fid, f)} '{label}' has neither front nor back linked, so "
-                                    f"surfaces using it are invisible", f.span))
+            out.append(diag("W406", f"the '{label}' output has neither front nor back linked, so surfaces "
+                                    f"using it are invisible", f.span))
         if isinstance(label, str):
             earlier = by_label.setdefault(label, [])
             if earlier:
-                out.append(diag("W407", f"{describe(fid, f)} is another '{label}' output; renderers use "
-                                        f"only the last, so the earlier one is ignored", f.span,
-                                [Note(f"earlier '{label}' output {describe(e, ef)}", ef.span)
-                                 for e, ef in earlier]))
+                out.append(diag("W407", f"a second '{label}' output; renderers use only the last, so the "
+                                        f"earlier one is ignored", f.span,
+                                [Note(f"the earlier '{label}' output is here", ef.span) for _, ef in earlier]))
             earlier.append((fid, f))
     return out
 

@@ -110,12 +110,15 @@ _ZEROS = ((0.0,) * 3, (-0.0,) * 3, (-0.0, -0.0, 0.0), (0.0, -0.0, -0.0))
 _ONES = ((1.0,) * 3, (1.0, 1.0, 0.0), (1.0, -1.0, 1.0), (1.0, 1.0, NAN))
 _IDENTITY_CANDIDATES = ([(BlendType.ADD, c) for c in _ZEROS] + [(BlendType.SUBTRACT, c) for c in _ZEROS]
                         + [(BlendType.MULTIPLY, c) for c in _ONES] + [(BlendType.DIVIDE, c) for c in _ONES]
-                        + [(BlendType.FADE, c) for c in _ZEROS + _ONES + ((0.5,) * 3, (1.0, 0.0, 1.0))])
+                        + [(BlendType.FADE, c) for c in _ZEROS + _ONES
+                           + ((0.5,) * 3, (1.0, 0.0, 1.0), (-1.0,) * 3, (2.0,) * 3, (INF,) * 3, (NAN,) * 3)])
+_CLAMP_LIMITS = ((INF,) * 3, (-INF,) * 3, (INF, INF, 0.0), (-INF, 1.0, -INF), (INF, NAN, INF), (NAN,) * 3,
+                 (0.0,) * 3, (-0.0,) * 3, (1.0, -1.0, 0.5))
 triples = st.one_of(st.sampled_from(IDENTITY_COLORS), st.tuples(floats, floats, floats))
 names = st.sampled_from(["", "map_u", "map_v", "vertex", "color_r", "x"])
 
 
-def _matrices():
+def _matrix_list():
     ident = list(ir.IDENTITY16)
     junk = ident[:3] + [NAN] + ident[4:7] + [INF] + ident[8:11] + [5.0] + [NAN] * 4
     neg_zero = [(-0.0 if x == 0.0 else x) for x in ident]
@@ -127,8 +130,11 @@ def _matrices():
     near = [edit(5, 2.0), edit(4, NAN), edit(1, -0.0), edit(3, INF), edit(10, 0.0), edit(0, 0.0)]
     # a zero first row (that channel ignores the input) but not a zero matrix
     zero_but = [tuple(0.0 if i < 4 else x for i, x in enumerate(ident)), (0.0,) * 5 + (1.0,) + (0.0,) * 10]
-    return st.one_of(st.sampled_from([tuple(ident), tuple(junk), tuple(neg_zero), (0.0,) * 16]
-                                     + near + zero_but),
+    return [tuple(ident), tuple(junk), tuple(neg_zero), (0.0,) * 16] + near + zero_but
+
+
+def _matrices():
+    return st.one_of(st.sampled_from(_matrix_list()),
                      st.tuples(*[st.sampled_from((0.0, -0.0, 1.0, -1.0, 0.5, 2.0, NAN, INF))] * 16))
 
 
@@ -185,8 +191,7 @@ def valid_materials(draw, max_fragments: int = 24) -> Material:
             control = link() if t == BlendType.FADE else maybe()
             f = Blender(t, link(), link(), control)
         elif kind == "clamp":
-            limit = draw(st.one_of(triples, st.sampled_from(((INF,) * 3, (-INF,) * 3, (INF, INF, 0.0),
-                                                             (-INF, 1.0, -INF), (INF, NAN, INF)))))
+            limit = draw(st.one_of(triples, st.sampled_from(_CLAMP_LIMITS)))
             f = Clamp(draw(st.booleans()), *limit, data=link())
         elif kind == "matrix":
             f = Matrix(draw(_matrices()), link())
@@ -309,6 +314,47 @@ def test_on_pass_sees_every_pass_and_o0_keeps_the_graph(m):
     assert seen[-1][1] == len(out.fragments)
     o0, _ = run_pipeline(m, optimise=False)
     assert o0 is m
+
+
+# Every identity candidate (and near miss) next to a surface value, under many
+# surface assignments: deterministic, so that a wrong identity cannot hide
+# behind the luck of the random graphs above.
+_EXHAUSTIVE_SALTS = range(48)
+
+
+def _same_everywhere(frags):
+    m = Material("m", frags)
+    assert validate(m) == []
+    out, _ = run_pipeline(m)
+    for salt in _EXHAUSTIVE_SALTS:
+        assert evaluate(out, salt) == evaluate(m, salt), (frags, salt)
+
+
+@pytest.mark.parametrize("op, c", _IDENTITY_CANDIDATES)
+def test_every_blend_identity_candidate(op, c):
+    surface = {1: Geometry("map_u", "map_v"), 2: View(), 3: Color(*c)}
+    if op == BlendType.FADE:
+        shapes = [(1, 2, 3), (3, 1, 2), (1, 3, 2)]
+    else:
+        shapes = [(1, 3, None), (3, 1, None), (3, 3, None)]
+    for a, b, control in shapes:
+        _same_everywhere({**surface, 4: Blender(op, a, b, control), 5: Output("color", 4)})
+
+
+@pytest.mark.parametrize("is_min", [True, False])
+@pytest.mark.parametrize("limit", _CLAMP_LIMITS)
+def test_every_clamp_identity_and_chain(is_min, limit):
+    base = {1: Light(LightType.DIRECT, 0.5), 2: Clamp(is_min, *limit, data=1)}
+    _same_everywhere({**base, 9: Output("color", 2)})
+    for inner_min in (True, False):
+        for inner in _CLAMP_LIMITS[:6]:
+            _same_everywhere({1: View(), 2: Clamp(inner_min, *inner, data=1), 3: Clamp(is_min, *limit, data=2),
+                              9: Output("color", 3)})
+
+
+@pytest.mark.parametrize("matrix", _matrix_list())
+def test_every_matrix_candidate(matrix):
+    _same_everywhere({1: Geometry("map_u", "map_v", "vertex"), 2: Matrix(matrix, 1), 9: Output("color", 2)})
 
 
 def test_shared_strategy_graphs_keep_their_values():

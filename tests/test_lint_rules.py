@@ -32,7 +32,7 @@ def test_dead_fragments_are_reported_once_per_dead_root():
              4: Clamp(data=3, span=span(4)), 5: Color(0.0, 0.0, 0.0, span=span(5)), 6: Output("color", 1)}
     ds = lint(frags, codes={"W400"})
     assert [d.span for d in ds] == [span(4), span(5)]
-    assert "clamp %4 is not used by any output, nor are the 2 fragments that only it uses" in ds[0].message
+    assert "clamp %4 is not used by any output, nor are the 2 fragments it uses" in ds[0].message
     assert ds[1].message.startswith("color %5 is not used by any output; remove it")
 
 
@@ -54,7 +54,7 @@ def test_a_used_binding_inside_dead_code_is_not_unused():
 
 def test_one_dead_input_is_counted_in_the_singular():
     (d,) = lint({1: View(), 2: Clamp(data=1), 3: Output("color")}, codes={"W400"})
-    assert "clamp %2 is not used by any output, nor is the fragment that only it uses" in d.message
+    assert "clamp %2 is not used by any output, nor is the fragment it uses" in d.message
 
 
 def test_dead_cycles_are_reported_without_a_root():
