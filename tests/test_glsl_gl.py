@@ -135,7 +135,8 @@ def assert_close(got, ref, what=""):
     same non-finite class elsewhere (llvmpipe)."""
     got, ref = np.asarray(got, np.float64), np.asarray(ref, np.float64)
     fin = np.isfinite(ref)
-    err = np.abs(got - ref) / np.maximum(1.0, np.abs(ref))
+    with np.errstate(all="ignore"):
+        err = np.abs(got - ref) / np.maximum(1.0, np.abs(ref))
     bad = fin & ~(err <= TOL)
     # GL never makes NaN or inf where the evaluator is finite.  Where the
     # evaluator is not finite, GL need not be, nor of the same class: drivers
@@ -291,10 +292,11 @@ def _graphs(draw):
     return m.with_fragments(frags)
 
 
-@given(_graphs(), st.integers(0, 2 ** 16))
-@settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
-def test_random_graphs_on_gl_match_evaluator(m, seed):
-    require_gl()
+def check_random_graph(m: Material, seed: int):
+    """evaluate_gl agrees with evaluate on ``m`` at extreme and random points,
+    or refuses it with the same diagnostic codes (bench/fuzz_glsl.py runs this
+    many more times)."""
+    from matc.diagnostics import MatcError
     from matc.gl_engine import evaluate_gl
     pts, n = _extreme_points(60, seed)
     rng = np.random.default_rng(seed)
@@ -303,7 +305,6 @@ def test_random_graphs_on_gl_match_evaluator(m, seed):
     nodes = {f.bitmap for f in m.fragments.values() if isinstance(f, Texture)}
     ctx = BakeContext(bitmaps={n: _random_images() for n in nodes}, environment=Environment("sky"),
                       lights=(LightSource("point", (0.5, 0.5, 2.0), (1.0, 0.9, 0.8)),))
-    from matc.diagnostics import MatcError
     for mm, label, side in _sides(Program((m,))):
         try:
             ref = evaluate(mm, label, side, points=pts, context=ctx, dtype=np.float32)
@@ -315,6 +316,13 @@ def test_random_graphs_on_gl_match_evaluator(m, seed):
             continue
         got = evaluate_gl(mm, label, side, points=pts, context=ctx)
         assert_close(got, ref, f"{label} {side}")
+
+
+@given(_graphs(), st.integers(0, 2 ** 16))
+@settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
+def test_random_graphs_on_gl_match_evaluator(m, seed):
+    require_gl()
+    check_random_graph(m, seed)
 
 
 # --------------------------------------------------------------------------- the bake engine
@@ -458,3 +466,31 @@ def test_fragment_form_draws_the_evaluator_values(name, version):
             o.release()
     assert np.all(got[:, 3] == 1.0), "every point drew"
     assert_close(got[:, :3], ref, f"{name} fragment form {version}")
+
+
+# --------------------------------------------------------------------------- noise, directly
+
+@pytest.mark.parametrize("kind", [0, 1, 2, 3])
+def test_noise_matches_noise_module_everywhere(kind):
+    """The four noise types against matc.noise in float32, at coordinates of
+    every sign and magnitude (the lattice wraps, the cell index of negative
+    coordinates, 1e7 and beyond where float32 has no fraction left)."""
+    require_gl()
+    from matc.gl_engine import evaluate_gl
+    from matc.ir import Noise, NoiseType, Output, View
+    from matc.noise import noise_value
+    rng = np.random.default_rng(kind)
+    n = 20000
+    pts3 = np.concatenate([rng.uniform(-300, 300, (n, 3)), rng.uniform(-1e8, 1e8, (n // 4, 3)),
+                           rng.standard_normal((n // 4, 3)) * 10.0 ** rng.integers(-40, 38, (n // 4, 3)),
+                           [[np.nan, 0, 0], [np.inf, 1, 2], [3.4e38, -3.4e38, 1e-45], [-1e-45, -0.0, 255.99998]]]
+                          ).astype(np.float32)
+    m = Material("n", {1: View(), 2: Noise(NoiseType(kind), 1), 3: Output("color", 2)})
+    pts = {"u": pts3[:, 0], "v": pts3[:, 1], "position": (0.0, 0.0, 0.0), "normal": (0.0, 0.0, 1.0),
+           "eye": (0.0, 0.0, 1.0), "view": pts3}
+    got = evaluate_gl(m, points=pts)
+    ref = noise_value(kind, pts3[:, 0], pts3[:, 1], pts3[:, 2], np.float32)
+    assert_close(got[:, 0], ref, f"noise type {kind}")
+    assert np.array_equal(np.isnan(got[:, 0]), np.isnan(ref))
+    fin = np.isfinite(ref)
+    assert (got[fin, 0] == ref[fin]).mean() > 0.999, "bit for bit, nearly everywhere"

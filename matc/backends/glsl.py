@@ -218,6 +218,9 @@ class Needs:
         return name
 
 
+_FOLD_UNLINKED = (FragmentType.BLENDER, FragmentType.CLAMP, FragmentType.MATRIX)
+
+
 class _Emit:
     """The body of one side's function: one precise local per fragment, in
     dependency order, constants written where they are used."""
@@ -288,17 +291,19 @@ class _Emit:
         return list(refs(frag))
 
     def run(self, root: int) -> str:
-        # Fragments whose inputs are all unlinked (black) compute, in the
-        # evaluator, on Python floats, i.e. the folder's float64 arithmetic:
-        # write their value, as the folder would (at -O1 it already has).
+        # Blenders, clamps and matrices whose inputs are all unlinked (black)
+        # compute, in the evaluator, on Python floats, i.e. the folder's float64
+        # arithmetic: write their value, as the folder would (at -O1 it already
+        # has).  A ramp looks its positions up in float32 even then: it is
+        # written out like any other.
         unlinked: dict[int, tuple] = {}
         for i in self.order(root):
             frag = self.m.fragments[i]
             self.current = i
             rule = RULES[frag.TYPE]
             ins = self.inputs(i, frag)
-            if (frag.TYPE != FragmentType.COLOR and not rule.surface_dependent
-                    and rule.constant is not None and all(r in unlinked for r in ins)):
+            if (frag.TYPE in _FOLD_UNLINKED and rule.constant is not None
+                    and all(r in unlinked for r in ins)):
                 unlinked[i] = constant_value(frag, unlinked)
                 self.expr[i] = vec3_literal(unlinked[i])
                 continue
@@ -836,14 +841,13 @@ def _noise_helpers() -> dict[str, Helper]:
     common = (
         "// Noise tables: matc/noise.py (Perlin's improved-noise permutation and gradients).\n"
         + _int_array("matc_perm", k["PERM"]) + _int_array("matc_grad", grads) + f"""
-// x mod {period} in [0, {period}), exactly, as noise.wrap: fmod by a power of two is
-// x - {period} * trunc(x / {period}), every step exact (GLSL's mod() is not fmod).
+// fmod(x, {period}), in (-{period}, {period}), exactly, as noise.wrap: for a power of
+// two it is x - {period} * trunc(x / {period}), every step exact (GLSL's mod() is not
+// fmod: it rounds, and its result has the sign of y).
 float matc_wrap(float x)
 {{
     MATC_PRECISE float r = x - {P} * trunc(x / {P});
-    if (r < 0.0)
-        r = r + {P};
-    return r >= {P} ? 0.0 : r;
+    return r;
 }}
 
 int matc_hash3(int i, int j, int k)
@@ -877,7 +881,7 @@ float matc_corner(ivec3 c, vec3 f, int di, int dj, int dk)
 float matc_perlin(vec3 p)
 {
     vec3 fl = floor(p);
-    ivec3 c = ivec3(fl);
+    ivec3 c = ivec3(fl) & 255;      // noise._lattice: the cell, also for negative p
     MATC_PRECISE vec3 f = p - fl;
     float u = matc_fade1(f.x), v = matc_fade1(f.y), w = matc_fade1(f.z);
     float x0 = matc_lerp1(u, matc_corner(c, f, 0, 0, 0), matc_corner(c, f, 1, 0, 0));
@@ -894,7 +898,7 @@ float matc_perlin(vec3 p)
 float matc_point(vec3 p)
 {{
     vec3 fl = floor(p);
-    ivec3 c = ivec3(fl);
+    ivec3 c = ivec3(fl) & 255;
     MATC_PRECISE vec3 f = p - fl;
     float best = uintBitsToFloat(0x7f800000u);
     float value = 0.0;

@@ -212,14 +212,13 @@ const int matc_grad[48] = int[48](
     0, 1, 1, 0, -1, -1, 0, -1, 0, 1, 1, 0, -1, 1, 0, 1,
     -1, 0, -1, -1, 1, 1, 0, 0, -1, 1, -1, 1, 0, 0, -1, -1);
 
-// x mod 256 in [0, 256), exactly, as noise.wrap: fmod by a power of two is
-// x - 256 * trunc(x / 256), every step exact (GLSL's mod() is not fmod).
+// fmod(x, 256), in (-256, 256), exactly, as noise.wrap: for a power of
+// two it is x - 256 * trunc(x / 256), every step exact (GLSL's mod() is not
+// fmod: it rounds, and its result has the sign of y).
 float matc_wrap(float x)
 {
     MATC_PRECISE float r = x - 256.0 * trunc(x / 256.0);
-    if (r < 0.0)
-        r = r + 256.0;
-    return r >= 256.0 ? 0.0 : r;
+    return r;
 }
 
 int matc_hash3(int i, int j, int k)
@@ -252,7 +251,7 @@ float matc_corner(ivec3 c, vec3 f, int di, int dj, int dk)
 float matc_perlin(vec3 p)
 {
     vec3 fl = floor(p);
-    ivec3 c = ivec3(fl);
+    ivec3 c = ivec3(fl) & 255;      // noise._lattice: the cell, also for negative p
     MATC_PRECISE vec3 f = p - fl;
     float u = matc_fade1(f.x), v = matc_fade1(f.y), w = matc_fade1(f.z);
     float x0 = matc_lerp1(u, matc_corner(c, f, 0, 0, 0), matc_corner(c, f, 1, 0, 0));
@@ -268,7 +267,7 @@ float matc_perlin(vec3 p)
 float matc_point(vec3 p)
 {
     vec3 fl = floor(p);
-    ivec3 c = ivec3(fl);
+    ivec3 c = ivec3(fl) & 255;
     MATC_PRECISE vec3 f = p - fl;
     float best = uintBitsToFloat(0x7f800000u);
     float value = 0.0;
