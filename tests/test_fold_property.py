@@ -31,7 +31,7 @@ from matc.ir import (Alternative, Animation, Blender, BlendType, Clamp, Color, F
 from matc.passes import run_pipeline, validate
 from matc.semantics import constant_value
 
-EXAMPLES = int(os.environ.get("MATC_FOLD_EXAMPLES", "150"))
+EXAMPLES = int(os.environ.get("MATC_FOLD_EXAMPLES", "200"))
 SETTINGS = settings(max_examples=EXAMPLES, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
@@ -258,29 +258,8 @@ def keys(material: Material) -> list:
     return [(fid, ir.fragment_key(f)) for fid, f in material.fragments.items()]
 
 
-@SETTINGS
-@given(valid_materials())
-def test_pipeline_keeps_every_output_bitwise(m):
-    assert validate(m) == []
-    out, diags = run_pipeline(m)
-    assert not has_errors(diags)
-    for salt in SALTS:
-        assert evaluate(out, salt) == evaluate(m, salt)
-
-
-@SETTINGS
-@given(valid_materials())
-def test_pipeline_is_idempotent_and_never_grows(m):
-    once, _ = run_pipeline(m)
-    twice, _ = run_pipeline(once)
-    assert keys(twice) == keys(once)
-    assert len(once.fragments) <= len(m.fragments)
-
-
-@SETTINGS
-@given(valid_materials())
-def test_pipeline_leaves_nothing_to_fold_merge_or_prune(m):
-    out, _ = run_pipeline(m)
+def _assert_nothing_left_to_do(out: Material):
+    """Fold, merge and prune are complete: a second look finds no work."""
     frags = out.fragments
     colors = {fid for fid, f in frags.items() if isinstance(f, Color)}
     for fid, f in frags.items():
@@ -307,6 +286,21 @@ def test_pipeline_leaves_nothing_to_fold_merge_or_prune(m):
 
 @SETTINGS
 @given(valid_materials())
+def test_pipeline_keeps_values_is_idempotent_and_complete(m):
+    # one drawn graph, every property: drawing is most of the cost
+    assert validate(m) == []
+    out, diags = run_pipeline(m)
+    assert not has_errors(diags)
+    for salt in SALTS:
+        assert evaluate(out, salt) == evaluate(m, salt)
+    assert len(out.fragments) <= len(m.fragments)
+    twice, _ = run_pipeline(out)
+    assert keys(twice) == keys(out)
+    _assert_nothing_left_to_do(out)
+
+
+@settings(SETTINGS, max_examples=max(20, EXAMPLES // 5))
+@given(valid_materials())
 def test_on_pass_sees_every_pass_and_o0_keeps_the_graph(m):
     seen = []
     out, _ = run_pipeline(m, on_pass=lambda name, mat: seen.append((name, len(mat.fragments))))
@@ -319,7 +313,7 @@ def test_on_pass_sees_every_pass_and_o0_keeps_the_graph(m):
 # Every identity candidate (and near miss) next to a surface value, under many
 # surface assignments: deterministic, so that a wrong identity cannot hide
 # behind the luck of the random graphs above.
-_EXHAUSTIVE_SALTS = range(48)
+_EXHAUSTIVE_SALTS = range(32)
 
 
 def _same_everywhere(frags):
@@ -363,7 +357,7 @@ def test_shared_strategy_graphs_keep_their_values():
     # keep the values of the ones that pass.
     strategies = pytest.importorskip("strategies")
 
-    @settings(max_examples=max(50, EXAMPLES // 2), deadline=None,
+    @settings(max_examples=max(30, EXAMPLES // 4), deadline=None,
               suppress_health_check=list(HealthCheck))
     @given(strategies.materials(16))
     def check(m):

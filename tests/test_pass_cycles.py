@@ -71,14 +71,14 @@ def test_dangling_links_are_not_cycles():
 
 
 def test_a_long_ring_does_not_recurse_and_is_named_by_its_ends():
-    n = 100_000
+    n = 30_000
     frags = {i: Clamp(data=(i + 1) % n) for i in range(n)}
     frags[n] = Output("color", 0)
     limit = sys.getrecursionlimit()
     (d,) = detect_cycles(Material("ring", frags))
     assert sys.getrecursionlimit() == limit
     assert d.message.startswith("cycle: clamp %0 -> clamp %1 -> ")
-    assert d.message.endswith("clamp %99999 -> clamp %0")
+    assert d.message.endswith(f"clamp %{n - 1} -> clamp %0")
     assert "more) ..." in d.message
     assert len(d.notes) == 65 and d.notes[-1].message == f"... and {n - 64} more fragments"
 

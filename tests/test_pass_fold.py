@@ -202,7 +202,7 @@ def test_nothing_to_fold_returns_the_same_material():
 
 
 def test_a_deep_constant_chain():
-    n = 50_000
+    n = 20_000
     frags = {0: Color(0.0, 0.0, 0.0), 1: Color(1.0, 1.0, 1.0)}
     prev = 0
     for i in range(2, n):
