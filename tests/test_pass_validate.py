@@ -202,3 +202,23 @@ def test_fixture():
     if os.environ.get("MATC_UPDATE_FIXTURES"):
         FIXTURE.write_text(text)
     assert text == FIXTURE.read_text()
+
+
+def test_the_pipeline_runs_every_check_then_stops_on_errors():
+    from matc.passes import PIPELINE, run_pipeline
+    m = mat({1: Clamp(data=1), 2: Clamp(data=55), 3: Output("color", 1, 2), 4: Color(1.0, 1.0, 1.0)})
+    seen = []
+    out, ds = run_pipeline(m, on_pass=lambda name, mm: seen.append(name))
+    assert out is m
+    assert [d.code for d in ds] == ["E206", "E300"]
+    assert seen == ["validate", "detect-cycles"]
+    assert [p.name for p in PIPELINE if p.kind == "check"] == seen
+
+
+def test_o0_runs_only_the_checks():
+    from matc.passes import run_pipeline
+    m = mat({1: Color(1.0, 1.0, 1.0), 2: Color(1.0, 1.0, 1.0)})   # dead and duplicate: O1 would drop them
+    seen = []
+    out, ds = run_pipeline(m, optimise=False, on_pass=lambda name, mm: seen.append(name))
+    assert out is m and ds == [] and seen == ["validate", "detect-cycles"]
+    assert list(run_pipeline(m)[0].fragments) == [100, 101]
