@@ -218,7 +218,7 @@ class Needs:
         return name
 
 
-_FOLD_UNLINKED = (FragmentType.BLENDER, FragmentType.CLAMP, FragmentType.MATRIX)
+_FOLD_UNLINKED = (FragmentType.BLENDER, FragmentType.CLAMP, FragmentType.MATRIX, FragmentType.RAMP)
 
 
 class _Emit:
@@ -291,11 +291,11 @@ class _Emit:
         return list(refs(frag))
 
     def run(self, root: int) -> str:
-        # Blenders, clamps and matrices whose inputs are all unlinked (black)
-        # compute, in the evaluator, on Python floats, i.e. the folder's float64
-        # arithmetic: write their value, as the folder would (at -O1 it already
-        # has).  A ramp looks its positions up in float32 even then: it is
-        # written out like any other.
+        # A blender, clamp, matrix or ramp whose inputs are all unlinked (black,
+        # or such fragments) has no surface input: write the value the folder
+        # computes for it (at -O1 it already has).  The evaluator computes
+        # the same on Python floats, except that its float32 ramp compares with
+        # float32 positions part of the way (see matc-glsl(7)).
         unlinked: dict[int, tuple] = {}
         for i in self.order(root):
             frag = self.m.fragments[i]
