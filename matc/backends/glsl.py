@@ -25,9 +25,7 @@ import json
 import math
 import re
 import struct
-from dataclasses import dataclass, field
-from fractions import Fraction
-from typing import Callable, Optional
+from typing import Callable, NamedTuple, Optional
 
 from ..diagnostics import MatcError, diag
 from ..ir import (Blender, BlendType, Clamp, Color, Fragment, FragmentType, Material, Matrix,
@@ -42,8 +40,7 @@ COMPUTE_MIN_VERSION = 430
 LOCAL_SIZE = (8, 8)
 
 
-@dataclass(frozen=True)
-class GlslResult:
+class GlslResult(NamedTuple):
     source: str
     interface: dict
 
@@ -68,19 +65,26 @@ def float32_bits(x: float) -> int:
     return struct.unpack("<I", struct.pack("<f", x))[0]
 
 
-def _f32(bits: int) -> Fraction:
+def _f32(bits: int):
+    from fractions import Fraction
     return Fraction(struct.unpack("<f", struct.pack("<I", bits))[0])
 
 
-def _nearest_float32_exact(d: Fraction, f: float) -> bool:
+def _nearest_float32_exact(d, f: float) -> bool:
     """Whether the decimal ``d`` lies strictly inside the rounding interval of the
     finite, non-zero float32 ``f``, so that every correct parser (strtof, or
     strtod and then a cast) reads ``d`` as ``f``."""
+    from fractions import Fraction
     bits = float32_bits(abs(f))
     mag, d = Fraction(abs(f)), abs(d)
     below = _f32(bits - 1)
     above = _f32(bits + 1) if bits < 0x7F7FFFFF else mag + (mag - below)   # FLT_MAX: same spacing
     return (below + mag) / 2 < d < (above + mag) / 2 and (d > 0) == (f != 0)
+
+
+def _fraction(text: str):
+    from fractions import Fraction
+    return Fraction(text)
 
 
 def float_literal(x: float) -> str:
@@ -97,7 +101,7 @@ def float_literal(x: float) -> str:
         return "0.0"
     for p in range(1, 10):
         s = f"{f:.{p}g}"
-        if to_float32(float(s)) == f and _nearest_float32_exact(Fraction(s), f):
+        if to_float32(float(s)) == f and _nearest_float32_exact(_fraction(s), f):
             break
     else:  # pragma: no cover - 9 significant digits always round-trip a float32
         s = f"{f:.9g}"
@@ -148,15 +152,14 @@ def layer_field(layer: str) -> str:
 
 # --------------------------------------------------------------------------- helpers
 
-@dataclass(frozen=True)
-class Helper:
+class Helper(NamedTuple):
     code: str
     deps: tuple = ()
 
 
 NAN = "uintBitsToFloat(0x7fc00000u)"
 
-HELPERS: dict[str, Helper] = {
+_BASE_HELPERS: dict[str, Helper] = {
     "matc_fade": Helper("""\
 // Blender FADE: A*c + B*(1 - c), but exactly A where c == 1 and exactly B where
 // c == 0, so that an inf or NaN on the input faded out does not leak (inf * 0).
@@ -202,17 +205,18 @@ vec3 matc_maximum(vec3 a, vec3 b)
 
 # --------------------------------------------------------------------------- what a side needs
 
-@dataclass
 class Needs:
     """Everything the emitted functions read, collected while emitting, so that
     only that is declared."""
-    helpers: dict = field(default_factory=dict)        # name -> None (ordered set)
-    layers: dict = field(default_factory=dict)         # layer name -> None
-    uniforms: dict = field(default_factory=dict)       # uniform name -> declaration info
-    bitmaps: dict = field(default_factory=dict)        # bitmap node id -> None
+
+    def __init__(self):
+        self.helpers: dict = {}         # name -> None (an ordered set)
+        self.layers: dict = {}          # layer name -> None
+        self.uniforms: dict = {}        # uniform name -> declaration and interface entry
+        self.bitmaps: dict = {}         # bitmap node id -> None
 
     def helper(self, name: str) -> str:
-        for d in HELPERS[name].deps:
+        for d in helpers()[name].deps:
             self.helper(d)
         self.helpers.setdefault(name, None)
         return name
@@ -399,8 +403,7 @@ SURFACE_MEMBERS = (
 )
 
 
-@dataclass(frozen=True)
-class SideFunction:
+class SideFunction(NamedTuple):
     material: str
     label: str
     side: str
@@ -701,9 +704,9 @@ def _assemble(version, form, functions, needs, output, side, source_name, contex
     parts.append(_struct(members))
     if needs.uniforms:
         parts.append("".join(u["declaration"] + "\n" for u in needs.uniforms.values()))
-    for name in HELPERS:           # fixed order: deterministic output
+    for name, helper in helpers().items():     # fixed order: deterministic output
         if name in needs.helpers:
-            parts.append(HELPERS[name].code)
+            parts.append(helper.code)
     for sf, code in functions:
         parts.append(code)
     interface = {
@@ -1186,10 +1189,18 @@ vec3 matc_volume(vec3 p, vec3 n, vec3 wrap)
     }
 
 
-HELPERS.update(_scene_helpers())
+
+_HELPERS: dict[str, Helper] = {}
 
 
-HELPERS.update(_noise_helpers())
+def helpers() -> dict[str, Helper]:
+    """Every helper by name, in emission order (a helper after those it calls).
+    Built on first use: the noise tables are read from noise.py's source."""
+    if not _HELPERS:
+        _HELPERS.update(_BASE_HELPERS)
+        _HELPERS.update(_scene_helpers())
+        _HELPERS.update(_noise_helpers())
+    return _HELPERS
 
 
 def _noise(e: _Emit, f) -> str:
