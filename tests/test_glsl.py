@@ -360,3 +360,19 @@ def test_interface_follows_its_schema():
             res = emit_glsl(program, form=form, context=_golden_context())
             errors = [e.message for e in v.iter_errors(json.loads(json.dumps(res.interface)))]
             assert not errors, (path.name, form, errors)
+
+
+def test_cli_scene_gives_the_compute_form_its_layers_and_lights(tmp_path):
+    scene = tmp_path / "scene.json"
+    scene.write_text(json.dumps({"layers": {"a": "u", "b": "v", "c": 0.5},
+                                 "lights": [{"type": "point", "position": [0, 0, 2], "color": [1, 0.5, 0.25]}]}))
+    src = tmp_path / "m.mat"
+    src.write_text('material m {\n output color(front: geometry("a", "b", "c") * light(direct))\n}\n')
+    args = [sys.executable, "-m", "matc", "compile", "-t", "glsl", "--glsl-form", "compute", str(src)]
+    r = subprocess.run(args, capture_output=True, text=True)
+    assert r.returncode == 2 and "E700" in r.stderr and "--scene" in r.stderr
+    r = subprocess.run(args + ["--scene", str(scene)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "s.layer_a = vec3(u);" in r.stdout and "s.layer_c = vec3(0.5);" in r.stdout
+    assert "vec4(0.0, 0.0, 2.0, 1.0)" in r.stdout and "vec3(1.0, 0.5, 0.25)" in r.stdout
+    assert_glslang_ok(r.stdout, "comp")

@@ -651,7 +651,8 @@ def _compute_main(members, functions, needs, context, side):
         src = context.layers.get(layer)
         if src is None:
             raise MatcError([diag("E700", f"the material reads geometry layer '{layer}', which the bake "
-                                          f"context lacks; provide it with --layer {layer}=SOURCE")])
+                                          f"context lacks; give it a source in a scene file (--scene), "
+                                          f"e.g. \"layers\": {{\"{layer}\": \"u\"}}")])
         sets.append(f"    s.{layer_field(layer)} = {_layer_expr(src, layer)};")
     normal, eye, view = bake_directions(context, side)
     lx, ly = LOCAL_SIZE

@@ -77,9 +77,15 @@ def command(files, target, out, opt, emit_what, node_id, create_node, real64_ord
         from ..backends.glsl import emit_glsl_cli
         from ..diagnostics import MatcError
         try:
+            # the scene's lights, environment, layers and choices become the
+            # uniforms' initial values and the compute form's bake plane
+            context = None
+            if scene:
+                from ..scene import load_scene
+                context = load_scene(scene).context()
             data = emit_glsl_cli(res.program, version=glsl_version, form=glsl_form,
                                  output=glsl_output, side=glsl_side, interface_out=interface_out,
-                                 material=materials[0] if materials else None)
+                                 material=materials[0] if materials else None, context=context)
         except MatcError as e:
             show(list(e.diagnostics), color)
             raise SystemExit(2)
