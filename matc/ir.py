@@ -140,16 +140,40 @@ def _meta():
     return dict(default=None, compare=False, kw_only=True)
 
 
-@dataclass(frozen=True)
+# Fragment classes are frozen dataclasses whose __eq__, __hash__ and __repr__
+# are written once here instead of generated per class: generating them costs
+# ~1 ms a class at import, and every `matc lint` pays for it.
+_fragment = dataclass(frozen=True, eq=False, repr=False, match_args=False)
+
+
+@_fragment
 class Fragment:
     """Base of all fragments. Subclasses set ``TYPE``."""
     TYPE = None  # type: FragmentType
     span: Optional[Span] = field(**_meta())
     name: Optional[str] = field(**_meta())
 
+    def _values(self) -> tuple:
+        return tuple(getattr(self, f.name) for f in wire_fields(self))
 
-@dataclass(frozen=True)
+    def __eq__(self, other):
+        if other.__class__ is not self.__class__:
+            return NotImplemented
+        return self._values() == other._values()
+
+    def __hash__(self):
+        return hash((self.__class__.__name__,) + self._values())
+
+    def __repr__(self):
+        parts = [f"{f.name}={getattr(self, f.name)!r}" for f in wire_fields(self)]
+        if self.name is not None:
+            parts.append(f"name={self.name!r}")
+        return f"{self.__class__.__name__}({', '.join(parts)})"
+
+
+@_fragment
 class Color(Fragment):
+    """Emits a constant colour."""
     TYPE = FragmentType.COLOR
     red: float = _f(REAL)
     green: float = _f(REAL)
@@ -160,8 +184,9 @@ class Color(Fragment):
         return (self.red, self.green, self.blue)
 
 
-@dataclass(frozen=True)
+@_fragment
 class Light(Fragment):
+    """Light falling on the surface."""
     TYPE = FragmentType.LIGHT
     type: LightType = _f(ENUM, "light")
     normal_falloff: float = _f(REAL, default=0.0)
@@ -171,21 +196,24 @@ class Light(Fragment):
     brdf_b: str = _f(NAME, default="")
 
 
-@dataclass(frozen=True)
+@_fragment
 class Reflection(Fragment):
+    """The environment reflected at the surface."""
     TYPE = FragmentType.REFLECTION
     normal_falloff: float = _f(REAL, default=0.0)
 
 
-@dataclass(frozen=True)
+@_fragment
 class Transparency(Fragment):
+    """What lies behind the surface, refracted."""
     TYPE = FragmentType.TRANSPARENCY
     normal_falloff: float = _f(REAL, default=0.0)
     refraction_index: float = _f(REAL, default=1.0)
 
 
-@dataclass(frozen=True)
+@_fragment
 class Volume(Fragment):
+    """Light through non-clear air."""
     TYPE = FragmentType.VOLUME
     diffusion: float = _f(REAL, default=0.0)
     col_r: float = _f(REAL, default=0.0)
@@ -193,21 +221,24 @@ class Volume(Fragment):
     col_b: float = _f(REAL, default=0.0)
 
 
-@dataclass(frozen=True)
+@_fragment
 class View(Fragment):
+    """The direction towards the viewer."""
     TYPE = FragmentType.VIEW
 
 
-@dataclass(frozen=True)
+@_fragment
 class Geometry(Fragment):
+    """Geometry layers read as a colour."""
     TYPE = FragmentType.GEOMETRY
     layer_r: str = _f(NAME, default="")
     layer_g: str = _f(NAME, default="")
     layer_b: str = _f(NAME, default="")
 
 
-@dataclass(frozen=True)
+@_fragment
 class Texture(Fragment):
+    """A bitmap node looked up at the mapping."""
     TYPE = FragmentType.TEXTURE
     bitmap: int = _f(NODE, default=NO_NODE)
     layer_r: str = _f(NAME, default="")
@@ -217,15 +248,17 @@ class Texture(Fragment):
     mapping: Ref = _f(REF, default=None)
 
 
-@dataclass(frozen=True)
+@_fragment
 class Noise(Fragment):
+    """Noise looked up at the mapping."""
     TYPE = FragmentType.NOISE
     type: NoiseType = _f(ENUM, "noise", default=NoiseType.PERLIN_ZERO_TO_ONE)
     mapping: Ref = _f(REF, default=None)
 
 
-@dataclass(frozen=True)
+@_fragment
 class Blender(Fragment):
+    """Two inputs blended (fade, add, subtract, multiply, divide)."""
     TYPE = FragmentType.BLENDER
     type: BlendType = _f(ENUM, "blend", default=BlendType.FADE)
     data_a: Ref = _f(REF, default=None)
@@ -233,8 +266,9 @@ class Blender(Fragment):
     control: Ref = _f(REF, default=None)
 
 
-@dataclass(frozen=True)
+@_fragment
 class Clamp(Fragment):
+    """Per-channel min or max against a constant."""
     TYPE = FragmentType.CLAMP
     min: bool = _f(BOOL, default=True)
     red: float = _f(REAL, default=0.0)
@@ -250,8 +284,9 @@ class Clamp(Fragment):
 IDENTITY16 = (1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0)
 
 
-@dataclass(frozen=True)
+@_fragment
 class Matrix(Fragment):
+    """The input through a 4x4 row-major matrix."""
     TYPE = FragmentType.MATRIX
     matrix: tuple = _f(MATRIX16, default=IDENTITY16)  # 16 floats, row-major
     data: Ref = _f(REF, default=None)
@@ -259,6 +294,7 @@ class Matrix(Fragment):
 
 @dataclass(frozen=True)
 class RampPoint:
+    """One (position, colour) entry of a ramp."""
     pos: float
     red: float
     green: float
@@ -269,8 +305,9 @@ class RampPoint:
         return (self.red, self.green, self.blue)
 
 
-@dataclass(frozen=True)
+@_fragment
 class Ramp(Fragment):
+    """A look-up table over one input channel."""
     TYPE = FragmentType.RAMP
     type: RampType = _f(ENUM, "ramp_type", default=RampType.LINEAR)
     channel: RampChannel = _f(ENUM, "ramp_channel", default=RampChannel.RED)
@@ -278,21 +315,24 @@ class Ramp(Fragment):
     points: tuple = _f(RAMP_POINTS, default=())  # tuple[RampPoint, ...]
 
 
-@dataclass(frozen=True)
+@_fragment
 class Animation(Fragment):
+    """An animated value, by label."""
     TYPE = FragmentType.ANIMATION
     label: str = _f(NAME, default="")
 
 
-@dataclass(frozen=True)
+@_fragment
 class Alternative(Fragment):
+    """Path A, or the simpler path B."""
     TYPE = FragmentType.ALTERNATIVE
     alt_a: Ref = _f(REF, default=None)
     alt_b: Ref = _f(REF, default=None)
 
 
-@dataclass(frozen=True)
+@_fragment
 class Output(Fragment):
+    """A root of the graph: one surface property, front and back."""
     TYPE = FragmentType.OUTPUT
     label: str = _f(NAME, default="color")
     front: Ref = _f(REF, default=None)
