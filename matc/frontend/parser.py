@@ -166,6 +166,13 @@ def _unquote(tok) -> str:
 
 
 _BUILDER = _Build()
+# The lexer hands every comment token here as it skips it (one parse at a time).
+_COMMENTS: list = []
+
+
+def _keep_comment(tok):
+    _COMMENTS.append(tok)
+    return tok
 _PARSER: Optional[Lark] = None
 
 
@@ -180,7 +187,8 @@ def _parser() -> Lark:
         except OSError:
             cache = os.path.join(tempfile.gettempdir(), "matc-grammar.lark-cache")
         kw = dict(parser="lalr", lexer="basic", maybe_placeholders=True,
-                  transformer=_BUILDER, propagate_positions=False)
+                  transformer=_BUILDER, propagate_positions=False,
+                  lexer_callbacks={"COMMENT": _keep_comment})
         path = grammar_path()
         text = path.read_text(encoding="utf-8")
         try:
@@ -289,6 +297,7 @@ def parse(text: str, file: str = "<input>") -> tuple[Optional[A.Module], list[Di
         return True  # Recovery 2: drop the token.
 
     parser = _parser()
+    _COMMENTS.clear()
     try:
         items = parser.parse(text, on_error=on_error)
     except UnexpectedInput as e:
@@ -300,19 +309,7 @@ def parse(text: str, file: str = "<input>") -> tuple[Optional[A.Module], list[Di
     except RecursionError:  # pragma: no cover - the inline transformer does not recurse
         diags.append(diag("E109", "input nested too deeply to parse", Span(file, 1, 1, 1, 2)))
         return None, diags
-    for tok in _comments(text):
-        comments.append(A.Comment(tok[2], Span(file, tok[0], tok[1], tok[0], tok[1] + len(tok[2]))))
+    for tok in _COMMENTS:
+        comments.append(A.Comment(str(tok), Span(file, tok.line, tok.column, tok.line, tok.column + len(tok))))
+    _COMMENTS.clear()
     return A.Module(file, items or [], comments), sorted(diags, key=lambda d: (d.span.line, d.span.col))
-
-
-def _comments(text: str):
-    """(line, col, text) of every comment, found with the grammar's own lexer
-    so that '#' inside strings and '#rrggbb' colours are not taken for comments."""
-    out = []
-    try:
-        for tok in _parser().lex(text, dont_ignore=True):
-            if tok.type == "COMMENT":
-                out.append((tok.line, tok.column, str(tok)))
-    except UnexpectedInput:
-        pass
-    return out
