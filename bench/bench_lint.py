@@ -61,6 +61,12 @@ def main():
                                          a=round(rnd.random(), 3), f=round(rnd.random(), 3),
                                          g=round(rnd.random(), 3)))
             paths.append(str(p))
+        # Byte-compile matc first, as an installed package is: with
+        # PYTHONDONTWRITEBYTECODE set (it is on these machines) every run would
+        # otherwise recompile the modules it imports.
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+        subprocess.run([sys.executable, "-m", "compileall", "-q", str(ROOT / "matc")], env=env,
+                       capture_output=True)
         matc = [sys.executable, "-m", "matc"]
         run(matc + ["lint", paths[0]])  # warm the grammar cache and the page cache
         wall, p = run(matc + ["lint", *paths])

@@ -2,6 +2,8 @@
 -> back-end output.  The CLI is a thin layer over these functions."""
 from __future__ import annotations
 
+import os
+
 from dataclasses import dataclass, field
 from typing import Callable, Optional, Sequence
 
@@ -134,10 +136,42 @@ def _dedupe(diags):
     return out
 
 
+PARALLEL_LINT_MIN_FILES = 32   # below this, forking costs more than it saves
+
+
+def _lint_chunk(args):
+    paths, kind, scene = args
+    return run_deep(_lint, list(paths), kind, scene)
+
+
+def _lint_parallel(paths, kind, scene, workers) -> Optional[list[Diagnostic]]:
+    """Lint many files on several cores (fork: the workers inherit the built
+    parser).  None where that cannot be done here."""
+    import multiprocessing
+    try:
+        ctx = multiprocessing.get_context("fork")
+    except ValueError:
+        return None
+    chunks = [paths[i::workers] for i in range(workers)]
+    try:
+        with ctx.Pool(workers) as pool:
+            parts = pool.map(_lint_chunk, [(c, kind, scene) for c in chunks])
+    except (OSError, RuntimeError):
+        return None
+    return _sorted([d for part in parts for d in part])
+
+
 def lint_paths(paths: Sequence[str], *, kind: Optional[str] = None, scene=None) -> list[Diagnostic]:
     """Every diagnostic for ``paths``: errors, then what is legal but suspicious
-    (after ``scene``, as for compile_paths, when given)."""
-    return run_deep(_lint, list(paths), kind, scene)
+    (after ``scene``, as for compile_paths, when given).  Many files are linted
+    on every core; the result is the same, in the same order."""
+    paths = list(paths)
+    workers = min(os.cpu_count() or 1, 8)
+    if workers > 1 and len(paths) >= PARALLEL_LINT_MIN_FILES and "-" not in paths:
+        got = _lint_parallel(paths, kind, scene, workers)
+        if got is not None:
+            return _dedupe(got)
+    return run_deep(_lint, paths, kind, scene)
 
 
 def emit(program: Program, target: str, *, node_id: int = 0, create_node: bool = False,
