@@ -240,7 +240,7 @@ def test_environment_image_and_irradiance(images, tmp_path):
         ctx = BakeContext(environment=Environment("image", file=images[img]))
         pts, n = _extreme_points(400)
         pts = {**pts, "normal": (np.float32(0.0), np.float32(0.6), np.float32(0.8)),
-               "eye": (pts["eye"][0] * 0 + np.float32(0.48), np.float32(0.6), np.float32(0.64))}
+               "eye": (np.full_like(pts["eye"][0], np.float32(0.48)), np.float32(0.6), np.float32(0.64))}
         ref = evaluate(m, "color", "front", points=pts, context=ctx)
         got = evaluate_gl(m, "color", "front", points=pts, context=ctx)
         assert_close(got, ref, f"environment image {img}")
