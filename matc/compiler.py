@@ -63,8 +63,10 @@ def _apply_scene(m: Material, scene, diags: list) -> Material:
 
 
 def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None) -> CompileResult:
-    from .passes import run_pipeline
+    from .passes import PIPELINE, run_pipeline
     from .irprint import format_material
+
+    checks = {p.name for p in PIPELINE if p.kind == "check"}
 
     diags: list[Diagnostic] = []
     scene = _scene(scene, diags)
@@ -79,7 +81,8 @@ def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None) -> Co
                 dumps.append((m.name, "input", format_material(m)))
 
             def on_pass(name, mat, _m=m):
-                if emit_ir:
+                # Checks leave the graph as it was: print it after transforms only.
+                if emit_ir and name not in checks:
                     dumps.append((_m.name, name, format_material(mat)))
 
             m2, pd = run_pipeline(m, optimise=optimise, on_pass=on_pass)

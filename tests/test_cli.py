@@ -146,8 +146,10 @@ def test_emit_ir_shows_every_pass():
     r = matc("compile", "--emit", "ir", GRAY)
     assert r.returncode == 0, err(r)
     text = r.stdout.decode()
-    for name in ("input", "validate", "detect-cycles", "prune", "fold", "merge"):
+    for name in ("input", "prune", "fold", "merge"):
         assert f";; plain_gray after {name}\n" in text
+    # checks do not change the graph, so it is not printed again after them
+    assert "after validate" not in text and "after detect-cycles" not in text
 
 
 def test_material_selection():
