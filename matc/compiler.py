@@ -9,6 +9,7 @@ from typing import Callable, Optional, Sequence
 
 from .deep import run_deep
 from .diagnostics import Diagnostic, Severity, diag, has_errors
+from .diagnostics import dedupe
 from .inputs import Input, read_input
 from .ir import Material, Program
 
@@ -118,7 +119,7 @@ def _lint(paths, kind, scene=None) -> list[Diagnostic]:
             # Suspicions about a graph that is already wrong are noise.
             if not has_errors(pd) and not has_errors(_within(inp.diagnostics, m)):
                 diags += lint_material(m)
-    return _sorted(_dedupe(diags))
+    return _sorted(dedupe(diags))
 
 
 def _within(diags, m: Material):
@@ -128,15 +129,6 @@ def _within(diags, m: Material):
     return [d for d in diags if d.span is None or (d.span.file == s.file and
             (s.line, s.col) <= (d.span.line, d.span.col) <= (s.end_line or 10**9, s.end_col or 10**9))]
 
-
-def _dedupe(diags):
-    seen, out = set(), []
-    for d in diags:
-        k = (d.code, d.message, d.span)
-        if k not in seen:
-            seen.add(k)
-            out.append(d)
-    return out
 
 
 PARALLEL_LINT_MIN_FILES = 32   # below this, forking costs more than it saves
@@ -173,7 +165,7 @@ def lint_paths(paths: Sequence[str], *, kind: Optional[str] = None, scene=None) 
     if workers > 1 and len(paths) >= PARALLEL_LINT_MIN_FILES and "-" not in paths:
         got = _lint_parallel(paths, kind, scene, workers)
         if got is not None:
-            return _dedupe(got)
+            return dedupe(got)
     return run_deep(_lint, paths, kind, scene)
 
 

@@ -146,5 +146,17 @@ class MatcError(Exception):
         super().__init__("; ".join(d.message for d in self.diagnostics))
 
 
+def dedupe(diags) -> list:
+    """The diagnostics without repeats (same code, message and span), in order:
+    a graph read twice, or an input checked by two passes, reports once."""
+    seen, out = set(), []
+    for d in diags:
+        k = (d.code, d.message, d.span)
+        if k not in seen:
+            seen.add(k)
+            out.append(d)
+    return out
+
+
 def has_errors(diags) -> bool:
     return any(d.level >= Severity.ERROR for d in diags)

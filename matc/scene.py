@@ -32,6 +32,7 @@ from typing import Mapping, Optional
 from .context import (DEFAULT_LAYERS, BakeContext, Environment, LightSource, POINT_LAYERS,
                       normalize)
 from .diagnostics import Diagnostic, MatcError, diag
+from .diagnostics import dedupe
 from .ir import Alternative, Geometry, Material, Output, Texture, remap_refs
 
 SIDES = ("front", "back")
@@ -369,14 +370,5 @@ def apply_scene(material: Material, scene: Optional[Scene]) -> tuple[Material, l
             diags.append(diag("E700", f"material '{material.name}' reads bitmap node {f.bitmap}, which scene "
                                       f"{scene.path or ''} does not have (it has: "
                                       f"{', '.join(map(str, scene.bitmaps)) or 'none'})", f.span))
-    return m, _dedupe(diags)
+    return m, dedupe(diags)
 
-
-def _dedupe(diags):
-    seen, out = set(), []
-    for d in diags:
-        k = (d.code, d.message, d.span)
-        if k not in seen:
-            seen.add(k)
-            out.append(d)
-    return out

@@ -15,6 +15,7 @@ from typing import Optional
 
 from .. import ir
 from ..diagnostics import Diagnostic, Note, diag
+from ..diagnostics import dedupe
 from . import ast as A
 from .builtins import BUILTINS
 from .lower import MaterialLowering, ModuleScope
@@ -79,7 +80,7 @@ def load_source(text: str, path: str) -> Loaded:
     for imp in imports:
         if imp.path not in scope.used_imports and _fns_of(imp):
             diags.append(diag("W408", f"nothing from \"{imp.path}\" is used", imp.span))
-    return Loaded(module, materials, _dedupe(diags))
+    return Loaded(module, materials, dedupe(diags))
 
 
 def _fns_of(imp) -> bool:
@@ -160,12 +161,3 @@ def _define_fns(module, scope: ModuleScope, diags, origin: str):
         scope.fns[item.name] = item
         scope.fn_origin[item.name] = origin
 
-
-def _dedupe(diags):
-    seen, out = set(), []
-    for d in diags:
-        k = (d.code, d.message, d.span)
-        if k not in seen:
-            seen.add(k)
-            out.append(d)
-    return out
