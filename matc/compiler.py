@@ -8,8 +8,7 @@ from dataclasses import dataclass, field
 from typing import Callable, Optional, Sequence
 
 from .deep import run_deep
-from .diagnostics import Diagnostic, Severity, diag, has_errors
-from .diagnostics import dedupe
+from .diagnostics import Diagnostic, Severity, dedupe, diag, has_errors
 from .inputs import Input, read_input
 from .ir import Material, Program
 

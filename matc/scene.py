@@ -31,8 +31,7 @@ from typing import Mapping, Optional
 
 from .context import (DEFAULT_LAYERS, BakeContext, Environment, LightSource, POINT_LAYERS,
                       normalize)
-from .diagnostics import Diagnostic, MatcError, diag
-from .diagnostics import dedupe
+from .diagnostics import Diagnostic, MatcError, dedupe, diag
 from .ir import Alternative, Geometry, Material, Output, Texture, remap_refs
 
 SIDES = ("front", "back")

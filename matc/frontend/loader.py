@@ -14,8 +14,7 @@ from pathlib import Path
 from typing import Optional
 
 from .. import ir
-from ..diagnostics import Diagnostic, Note, diag
-from ..diagnostics import dedupe
+from ..diagnostics import Diagnostic, Note, dedupe, diag
 from . import ast as A
 from .builtins import BUILTINS
 from .lower import MaterialLowering, ModuleScope
