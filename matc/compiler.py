@@ -17,6 +17,7 @@ TARGETS = ("bytes", "json")
 
 @dataclass
 class CompileResult:
+    """What compiling some inputs gave."""
     program: Optional[Program]          # None when there were errors
     diagnostics: list = field(default_factory=list)
     ir_dumps: list = field(default_factory=list)   # (material, pass, text) for --emit ir

@@ -25,6 +25,7 @@ class Severity(IntEnum):
 
 @dataclass(frozen=True)
 class Code:
+    """One diagnostic code: its stable id and name, default severity, summary."""
     code: str          # stable id, e.g. "E201"
     name: str          # stable kebab-case rule name, e.g. "enum-out-of-range"
     severity: Severity
@@ -108,12 +109,14 @@ CODES: dict[str, Code] = {c.code: c for c in (
 
 @dataclass(frozen=True)
 class Note:
+    """A secondary message pointing at a related place."""
     message: str
     span: Optional[Span] = None
 
 
 @dataclass(frozen=True)
 class Diagnostic:
+    """One finding: a code, a message and where (formatted only at the edge)."""
     code: str
     message: str
     span: Optional[Span] = None

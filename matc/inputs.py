@@ -18,6 +18,7 @@ _EXT = {".mat": "mat", ".json": "json", ".bin": "bytes", ".bytes": "bytes", ".ve
 
 @dataclass
 class Input:
+    """One input file, read into materials."""
     path: str                      # as given; "<stdin>" for -
     kind: str
     materials: list = field(default_factory=list)

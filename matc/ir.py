@@ -350,6 +350,7 @@ FRAGMENT_CLASSES: dict[FragmentType, type[Fragment]] = {
 
 @dataclass(frozen=True)
 class WireField:
+    """One fragment field: its name, wire kind and enum."""
     name: str
     kind: str
     enum: Optional[type[IntEnum]]

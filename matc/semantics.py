@@ -98,6 +98,7 @@ SCALAR = ScalarMath()
 
 @dataclass(frozen=True)
 class BlendOp:
+    """How one blend type computes, in Python and in GLSL."""
     symbol: str                          # in the language and in IR dumps
     channel: Callable                    # (xp, a, b, c) -> value, per channel
     glsl: str                            # per-component GLSL expression template
@@ -209,6 +210,7 @@ def ramp(xp, frag: Ramp, x):
 @dataclass(frozen=True)
 class Rule:
     #: the value reads the surface, the scene or a bitmap, so it is never constant
+    """What the table knows about one fragment type."""
     surface_dependent: bool
     #: scalar evaluation for constant inputs: (xp, frag, inputs) -> triple, or None
     #: where the folder cannot evaluate it

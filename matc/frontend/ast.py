@@ -15,49 +15,56 @@ def join(a: Span, b: Span) -> Span:
     return Span(a.file, a.line, a.col, b.end_line, b.end_col)
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False, match_args=False)
 class Number:
+    """A number literal."""
     value: float
     text: str
     span: Span
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False, match_args=False)
 class HexColor:
+    """A #rrggbb colour literal."""
     rgb: tuple
     text: str
     span: Span
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False, match_args=False)
 class String:
+    """A string literal."""
     value: str
     span: Span
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False, match_args=False)
 class Name:
+    """A name: a binding, parameter or constant."""
     id: str
     span: Span
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False, match_args=False)
 class Arg:
+    """One argument of a call, positional or keyword."""
     keyword: Optional[str]
     value: "Expr"
     span: Span
     keyword_span: Optional[Span] = None
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False, match_args=False)
 class RampPointExpr:
+    """One `position: colour` entry of a ramp block."""
     pos: "Expr"
     color: "Expr"
     span: Span
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False, match_args=False)
 class Call:
+    """A call of a built-in or a function, with an optional ramp block."""
     func: str
     func_span: Span
     args: list
@@ -65,8 +72,9 @@ class Call:
     span: Span
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False, match_args=False)
 class BinOp:
+    """`a + b`, `a - b`, `a * b` or `a / b`."""
     op: str                    # + - * /
     left: "Expr"
     right: "Expr"
@@ -74,20 +82,23 @@ class BinOp:
     op_span: Span
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False, match_args=False)
 class Neg:
+    """Unary minus."""
     operand: "Expr"
     span: Span
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False, match_args=False)
 class Paren:
+    """A parenthesised expression (kept for spans and the formatter)."""
     inner: "Expr"
     span: Span
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False, match_args=False)
 class ListExpr:
+    """A `[ ... ]` list (matrix entries)."""
     items: list
     span: Span
 
@@ -95,32 +106,36 @@ class ListExpr:
 Expr = Union[Number, HexColor, String, Name, Call, BinOp, Neg, Paren, ListExpr]
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False, match_args=False)
 class Binding:
+    """`name = expression` inside a material."""
     name: str
     name_span: Span
     expr: Expr
     span: Span
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False, match_args=False)
 class OutputDecl:
+    """`output label(front: ..., back: ...)`."""
     label: str
     label_span: Span
     args: list
     span: Span
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False, match_args=False)
 class MaterialDecl:
+    """`material name { ... }`."""
     name: str
     name_span: Span
     members: list
     span: Span
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False, match_args=False)
 class FnDecl:
+    """`fn name(params) = expression`."""
     name: str
     name_span: Span
     params: list               # [(name, span)]
@@ -128,20 +143,23 @@ class FnDecl:
     span: Span
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False, match_args=False)
 class ImportDecl:
+    """`import "file.mat"`."""
     path: str
     span: Span
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False, match_args=False)
 class Comment:
+    """A comment, kept for the formatter."""
     text: str
     span: Span
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False, match_args=False)
 class Module:
+    """One parsed file."""
     path: str
     items: list                # ImportDecl | FnDecl | MaterialDecl, in source order
     comments: list = field(default_factory=list)

@@ -21,6 +21,7 @@ REQUIRED = object()
 
 @dataclass(frozen=True)
 class Param:
+    """One parameter of a built-in call."""
     name: str
     kind: str
     default: object = REQUIRED
@@ -29,6 +30,7 @@ class Param:
 
 @dataclass(frozen=True)
 class Builtin:
+    """A built-in call: its parameters and what it makes."""
     name: str
     params: tuple
     summary: str

@@ -48,6 +48,7 @@ def read_source(path: str) -> tuple[Optional[str], list[Diagnostic]]:
 
 @dataclass
 class Loaded:
+    """One source file, parsed and lowered."""
     module: Optional[A.Module]
     materials: list = field(default_factory=list)   # ir.Material, this file's own
     diagnostics: list = field(default_factory=list)

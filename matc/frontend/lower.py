@@ -48,6 +48,7 @@ class Thunk:
 
 @dataclass
 class Env:
+    """Where a name is looked up: material level, or inside a function expansion."""
     params: Optional[dict]          # None at material level; name -> Thunk inside a function
     calls: tuple = ()               # function names being expanded (recursion check)
 

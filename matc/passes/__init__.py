@@ -33,6 +33,7 @@ from .validate import validate
 
 @dataclass(frozen=True)
 class Pass:
+    """One pass of the pipeline."""
     name: str
     run: Callable
     kind: Literal["check", "transform"]

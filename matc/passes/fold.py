@@ -45,6 +45,7 @@ _IDENTITY_ROWS = (((0, 1.0),), ((1, 1.0),), ((2, 1.0),))
 
 @dataclass(frozen=True)
 class FoldStats:
+    """What fold_constants did, for tests and benchmarks."""
     constants: int = 0     # fragments replaced by a color
     identities: int = 0    # fragments bypassed by an exact identity
     clamps: int = 0        # clamp-of-clamp pairs combined
