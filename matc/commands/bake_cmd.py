@@ -6,7 +6,7 @@ import sys
 
 import click
 
-from .common import INPUT_KINDS, color_option, input_kind, show, trouble
+from .common import INPUT_KINDS, build_context, color_option, input_kind, show, trouble, vml_bitmaps
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -109,34 +109,13 @@ def command(file, out, material, label, side, size, samples, precision, fmt, eng
             raise MatcError([diag_usage(f"{file} has {len(mats)} materials ({', '.join(m.name for m in mats)}); "
                                         f"choose one with --material")])
         mat = mats[0]
-        ctx = sc.context() if sc else ctxmod.BakeContext()
+        ctx = build_context(sc, layers, bitmaps, lights, environment, time_, alternative,
+                            base_bitmaps=vml_bitmaps(file, input_format))
         ch: dict = {}
-        if layers:
-            new = dict(ctx.layers)
-            for spec in layers:
-                name, src = ctxmod.parse_layer(spec)
-                if src is None:
-                    new.pop(name, None)
-                else:
-                    new[name] = src
-            ch["layers"] = new
-        vml_bitmaps = _vml_bitmaps(file, input_format)
-        if bitmaps or vml_bitmaps:
-            # A VML scene carries its bitmap nodes; --bitmap still overrides them.
-            ch["bitmaps"] = {**vml_bitmaps, **ctx.bitmaps, **dict(ctxmod.parse_bitmap(b) for b in bitmaps)}
-        if lights:
-            ch["lights"] = tuple(l for l in (ctxmod.parse_light(s) for s in lights) if l is not None)
-        if environment:
-            ch["environment"] = ctxmod.parse_environment(environment)
         if normal:
             ch["normal"] = ctxmod.normalize(ctxmod.parse_numbers(normal, 3, "--normal"), "normal")
         if view:
             ch["view"] = ctxmod.normalize(ctxmod.parse_numbers(view, 3, "--view"), "view direction")
-        if alternative:
-            ch["alternative"] = alternative
-            ch["alternatives"] = {}
-        if time_ is not None:
-            ch["time"] = time_
         ctx = ctx.replace(**ch)
 
         from ..bake import BakeSettings, bake_to_file, check_settings, file_kind
@@ -165,31 +144,6 @@ def command(file, out, material, label, side, size, samples, precision, fmt, eng
         ds = list(e.diagnostics)
         raise SystemExit(1 if has_errors(ds) and not any(d.code in ("E900", "E901", "E702", "E703") for d in ds)
                          else 2)
-
-
-def _vml_bitmaps(file: str, input_format: str) -> dict:
-    """The bitmap nodes of a VML input, as images the evaluator reads (the same
-    pixels `matc import` writes out as EXR)."""
-    from ..inputs import sniff
-    if file == "-" or input_format not in ("auto", "vml"):
-        return {}
-    try:
-        with open(file, "rb") as f:
-            data = f.read()
-    except OSError:
-        return {}
-    if input_format == "auto" and sniff(file, data) != "vml":
-        return {}
-    from ..evaluate import Image
-    from ..frontend.vml import load_vml_scene
-    out = {}
-    for node, bm in sorted(load_vml_scene(data, file).bitmaps.items()):
-        try:
-            px, channels = bm.image(0)
-        except (ValueError, IndexError, KeyError):   # an empty or ragged bitmap: reported by the reader
-            continue
-        out[node] = Image(f"{file}#n{node}", px, tuple(channels))
-    return out
 
 
 def diag_usage(msg):

@@ -6,8 +6,8 @@ import sys
 
 import click
 
-from .common import INPUT_KINDS, color_option, show
-from .preview_cmd import build_context, context_options, exit_for, load_material
+from .common import INPUT_KINDS, build_context, color_option, show, vml_bitmaps
+from .preview_cmd import context_options, exit_for, load_material
 
 
 def _ints(text: str, what: str) -> list[int]:
@@ -60,7 +60,8 @@ def command(file, material, label, side, sizes, samples_, precisions, repeat, me
         from ..scene import load_scene
         sc = load_scene(scene) if scene else None
         mat = load_material(file, material, input_format, sc, color, "bench")
-        ctx = build_context(sc, layers, bitmaps, lights, environment, time_)
+        ctx = build_context(sc, layers, bitmaps, lights, environment, time_,
+                            base_bitmaps=vml_bitmaps(file, input_format))
         from ..benchmark import PRECISIONS, format_table, run_bench, to_json
         from ..evaluate import check_context
         missing = check_context(mat, label, side, ctx)

@@ -56,3 +56,59 @@ def write_output(out: str | None, data: bytes, binary: bool = False) -> None:
 def color_option(f):
     return click.option("--color", type=click.Choice(["auto", "always", "never"]), default="auto",
                         show_default=True, help="Colour diagnostics.")(f)
+
+
+def build_context(scene, layers, bitmaps, lights, environment, time_, alternative=None, base_bitmaps=None):
+    """The bake context the options describe, on top of the scene's (MatcError E901
+    on bad specs).  ``base_bitmaps`` (a VML input's own bitmap nodes) sit under
+    the scene's and the command line's."""
+    from .. import context as ctxmod
+    ctx = scene.context() if scene else ctxmod.BakeContext()
+    ch: dict = {}
+    if layers:
+        new = dict(ctx.layers)
+        for spec in layers:
+            name, src = ctxmod.parse_layer(spec)
+            if src is None:
+                new.pop(name, None)
+            else:
+                new[name] = src
+        ch["layers"] = new
+    if bitmaps or base_bitmaps:
+        ch["bitmaps"] = {**(base_bitmaps or {}), **ctx.bitmaps,
+                         **dict(ctxmod.parse_bitmap(b) for b in bitmaps)}
+    if lights:
+        ch["lights"] = tuple(l for l in (ctxmod.parse_light(s) for s in lights) if l is not None)
+    if environment:
+        ch["environment"] = ctxmod.parse_environment(environment)
+    if alternative:
+        ch["alternative"] = alternative
+        ch["alternatives"] = {}
+    if time_ is not None:
+        ch["time"] = time_
+    return ctx.replace(**ch)
+
+
+def vml_bitmaps(file: str, input_format: str) -> dict:
+    """The bitmap nodes of a VML input, as images the evaluator reads (the same
+    pixels `matc import` writes out as EXR)."""
+    from ..inputs import sniff
+    if file == "-" or input_format not in ("auto", "vml"):
+        return {}
+    try:
+        with open(file, "rb") as f:
+            data = f.read()
+    except OSError:
+        return {}
+    if input_format == "auto" and sniff(file, data) != "vml":
+        return {}
+    from ..evaluate import Image
+    from ..frontend.vml import load_vml_scene
+    out = {}
+    for node, bm in sorted(load_vml_scene(data, file).bitmaps.items()):
+        try:
+            px, channels = bm.image(0)
+        except (ValueError, IndexError, KeyError):   # an empty or ragged bitmap: reported by the reader
+            continue
+        out[node] = Image(f"{file}#n{node}", px, tuple(channels))
+    return out

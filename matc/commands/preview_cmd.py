@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import click
 
-from .common import INPUT_KINDS, color_option, input_kind, show, trouble
+from .common import INPUT_KINDS, build_context, color_option, input_kind, show, trouble, vml_bitmaps
 
 
 def context_options(f):
@@ -29,34 +29,6 @@ def context_options(f):
     for o in reversed(opts):
         f = o(f)
     return f
-
-
-def build_context(scene, layers, bitmaps, lights, environment, time_, alternative=None):
-    """The bake context the options describe, on top of the scene's (MatcError E901 on bad specs)."""
-    from .. import context as ctxmod
-    ctx = scene.context() if scene else ctxmod.BakeContext()
-    ch: dict = {}
-    if layers:
-        new = dict(ctx.layers)
-        for spec in layers:
-            name, src = ctxmod.parse_layer(spec)
-            if src is None:
-                new.pop(name, None)
-            else:
-                new[name] = src
-        ch["layers"] = new
-    if bitmaps:
-        ch["bitmaps"] = {**ctx.bitmaps, **dict(ctxmod.parse_bitmap(b) for b in bitmaps)}
-    if lights:
-        ch["lights"] = tuple(l for l in (ctxmod.parse_light(s) for s in lights) if l is not None)
-    if environment:
-        ch["environment"] = ctxmod.parse_environment(environment)
-    if alternative:
-        ch["alternative"] = alternative
-        ch["alternatives"] = {}
-    if time_ is not None:
-        ch["time"] = time_
-    return ctx.replace(**ch)
 
 
 def load_material(file, material, input_format, scene, color, verb):
@@ -116,7 +88,8 @@ def command(file, out, material, label, size, samples, precision, cutaway, alter
         settings.check()
         image_kind(out)
         mat = load_material(file, material, input_format, sc, color, "preview")
-        ctx = build_context(sc, layers, bitmaps, lights, environment, time_, alternative)
+        ctx = build_context(sc, layers, bitmaps, lights, environment, time_, alternative,
+                            base_bitmaps=vml_bitmaps(file, input_format))
         preview_to_file(mat, out, settings, ctx)
     except MatcError as e:
         show(list(e.diagnostics), color)
