@@ -1,0 +1,55 @@
+"""Untrusted text made safe to show: every string that came from an input
+(a name, a value, a path, a source line) goes through :func:`display` before
+it reaches a terminal, a CI log or a report, so a file cannot retitle the
+terminal, clear the screen, forge colours or reorder text with bidi controls,
+and a path that is not valid UTF-8 prints instead of crashing the encoder."""
+from __future__ import annotations
+
+import unicodedata
+
+from .limits import MAX_SHOWN_CHARS
+
+_SHORT = {"\t": "\\t", "\n": "\\n", "\r": "\\r", "\\": "\\\\"}
+
+
+def _escape(ch: str, keep_tab: bool) -> str:
+    o = ord(ch)
+    if ch == "\t" and keep_tab:
+        return ch
+    if ch in _SHORT and ch != "\\":
+        return _SHORT[ch]
+    if 0xDC80 <= o <= 0xDCFF:          # a byte that was not UTF-8 (surrogateescape)
+        return f"\\x{o - 0xDC00:02x}"
+    if o < 0x100:
+        return f"\\x{o:02x}"
+    if o < 0x10000:
+        return f"\\u{o:04x}"
+    return f"\\U{o:08x}"
+
+
+def unsafe(ch: str) -> bool:
+    """Control, format (bidi, zero-width), surrogate and unassigned-private
+    characters: anything a terminal may act on or that cannot be encoded."""
+    cat = unicodedata.category(ch)
+    return cat in ("Cc", "Cf", "Cs", "Zl", "Zp")
+
+
+def display(s: str, limit: int | None = MAX_SHOWN_CHARS, keep_tab: bool = False) -> str:
+    """``s`` with every unsafe character escaped (``\\x1b``, ``\\u202e``) and,
+    past ``limit`` characters, cut with an ellipsis that says how much."""
+    s = str(s)
+    cut = ""
+    if limit is not None and len(s) > limit:
+        cut = f"…(+{len(s) - limit} chars)"
+        s = s[:limit]
+    if s.isprintable() and (keep_tab or "\t" not in s):
+        return s + cut
+    return "".join(_escape(c, keep_tab) if (c == "\t" or unsafe(c)) else c for c in s) + cut
+
+
+def display_path(path) -> str:
+    """A file name as typed, made safe (a non-UTF-8 byte shows as ``\\xNN``)."""
+    import os
+    if isinstance(path, bytes):
+        path = os.fsdecode(path)
+    return display(os.fspath(path), limit=None)
