@@ -62,6 +62,7 @@ from .diagnostics import Diagnostic, MatcError, diag
 from .ir import (Alternative, Animation, Blender, BlendType, Color, Fragment, Geometry, Light,
                  LightType, Material, Matrix, Noise, Output, Reflection, Texture, Transparency,
                  View, Volume, ref_fields)
+from .passes.fold import known_constants
 from .semantics import RULES, matrix_rows
 
 # --------------------------------------------------------------------------- the numpy xp
@@ -334,6 +335,22 @@ def check_context(material: Material, output: str, side: str, context: BakeConte
 
 
 # --------------------------------------------------------------------------- evaluation
+
+_CONSTANTS: dict[int, tuple] = {}     # id(material) -> (material, its known constants)
+
+
+def constant_values(material: Material) -> dict[int, tuple]:
+    """``fold.known_constants``, kept for the last few materials (a bake
+    evaluates the same material band after band)."""
+    got = _CONSTANTS.get(id(material))
+    if got is not None and got[0] is material:
+        return got[1]
+    values = known_constants(material)
+    if len(_CONSTANTS) >= 8:
+        _CONSTANTS.clear()
+    _CONSTANTS[id(material)] = (material, values)
+    return values
+
 
 
 def _vec(points: Mapping, key: str, default=None):
@@ -654,11 +671,13 @@ def evaluate(material: Material, output: str = "color", side: str = "front", *, 
         for r in reads(frags[fid], fid, context):
             users[r] = users.get(r, 0) + 1
     ev = _Evaluator(material, points, context, dt)
+    consts = constant_values(material)
     vals: dict[int, tuple] = {}
     with np.errstate(all="ignore"):
         for fid in order:
             frag = frags[fid]
-            vals[fid] = ev.fragment(fid, frag, vals)
+            # what the folder computes (float64), rounded once: -O0 shows what -O1 shows
+            vals[fid] = ev.cvec(consts[fid]) if fid in consts else ev.fragment(fid, frag, vals)
             for r in reads(frag, fid, context):     # free what nobody reads any more
                 users[r] -= 1
                 if users[r] == 0 and r != root:

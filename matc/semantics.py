@@ -27,6 +27,11 @@ Choices where the published text is open (documented in matc-language(7)):
   one), as the published text says; LINEAR interpolates; SMOOTH applies
   smoothstep 3t^2 - 2t^3 within the segment.  A segment whose two positions
   coincide is empty, so coincident positions never divide by zero.
+  Non-finite values (ramp_weight, ramp_mix): a weight (after smoothing) of
+  exactly 0 or 1 selects that end's colour, so an input exactly on a point
+  gives that point's colour even when the neighbour's is inf or NaN; within a
+  segment with an infinite end a finite input takes the finite end's colour
+  (the weight is 0 below +inf, 1 above -inf), never ``inf / inf``.
 """
 from __future__ import annotations
 
@@ -114,7 +119,8 @@ BLEND_OPS: dict[BlendType, BlendOp] = {
     BlendType.ADD: BlendOp("+", lambda xp, a, b, c: a + b, "({a} + {b})"),
     BlendType.SUBTRACT: BlendOp("-", lambda xp, a, b, c: a - b, "({a} - {b})"),
     BlendType.MULTIPLY: BlendOp("*", lambda xp, a, b, c: a * b, "({a} * {b})"),
-    BlendType.DIVIDE: BlendOp("/", lambda xp, a, b, c: xp.div(a, b), "({a} / {b})"),
+    # GLSL compilers fold x / 0.0 and 0.0 / x to 0.0: the helper spells IEEE out
+    BlendType.DIVIDE: BlendOp("/", lambda xp, a, b, c: xp.div(a, b), "matc_divide({a}, {b})"),
 }
 
 BLACK = (0.0, 0.0, 0.0)
@@ -162,6 +168,24 @@ def ramp_segment(v, positions) -> int:
     return -1
 
 
+def ramp_weight(xp, v, p0, p1):
+    """How far ``v`` (finite, p0 <= v < p1) is along the segment: (v - p0) /
+    (p1 - p0), except at an infinite end, where the finite input is infinitely
+    far from it (``inf / inf`` would be NaN): 0 (the lower colour) when p1 is
+    +inf, else 1 (the upper colour) when p0 is -inf."""
+    t = xp.div(v - p0, p1 - p0)
+    t = xp.where(p0 == -math.inf, 1.0, t)
+    return xp.where(p1 == math.inf, 0.0, t)
+
+
+def ramp_mix(xp, c0, c1, t):
+    """``c0 * (1 - t) + c1 * t``, except that a weight of exactly 0 or 1 selects
+    that colour, so a point's colour is exact at the point and an inf or NaN
+    on the other end does not leak in (``inf * 0``)."""
+    mixed = c0 * (1.0 - t) + c1 * t
+    return xp.where(t == 0.0, c0, xp.where(t == 1.0, c1, mixed))
+
+
 def ramp(xp, frag: Ramp, x):
     """Ramp lookup, written once for every ``xp`` (the folder's scalars and the
     evaluator's arrays).  Besides the common operations it uses ``xp.segment(v,
@@ -186,7 +210,7 @@ def ramp(xp, frag: Ramp, x):
     if frag.type == RampType.SQUARE:
         lower = (v - p0) <= (p1 - v)
     else:
-        t = xp.div(v - p0, p1 - p0)
+        t = ramp_weight(xp, v, p0, p1)
         if frag.type == RampType.SMOOTH:
             t = t * t * (3.0 - 2.0 * t)
     out = []
@@ -196,7 +220,7 @@ def ramp(xp, frag: Ramp, x):
         if frag.type == RampType.SQUARE:
             val = xp.where(lower, c0, c1)
         else:
-            val = c0 * (1.0 - t) + c1 * t
+            val = ramp_mix(xp, c0, c1, t)
         # unordered points (from decoded data): last colour, like "above the end"
         val = xp.where(found, val, last.rgb[ch])
         val = xp.where(v >= last.pos, last.rgb[ch], val)

@@ -30,7 +30,8 @@ from typing import Callable, NamedTuple, Optional
 from ..diagnostics import MatcError, diag
 from ..ir import (Blender, BlendType, Clamp, Color, Fragment, FragmentType, Material, Matrix,
                   Output, Program, Ramp, RampType, refs)
-from ..semantics import BLEND_OPS, CLAMP_GLSL, RULES, constant_value, matrix_rows
+from ..passes.fold import known_constants
+from ..semantics import BLEND_OPS, CLAMP_GLSL, matrix_rows
 
 VERSIONS = ("330", "450")
 FORMS = ("functions", "fragment", "compute", "points")
@@ -169,6 +170,28 @@ vec3 matc_fade(vec3 a, vec3 b, vec3 c)
     return mix(mix(m, b, equal(c, vec3(0.0))), a, equal(c, vec3(1.0)));
 }
 """),
+    "matc_divide": Helper("""\
+// Blender DIVIDE: IEEE 754 division.  Compilers fold a division by a constant
+// 0.0, or of one, to 0.0 (Mesa does, in precise code too); here x / 0 is a
+// signed infinity, 0 / x a signed zero, 0 / 0 and inf / inf NaN, and NaN
+// propagates.  Only finite, non-zero operands reach the driver's division.
+float matc_divide1(float a, float b)
+{
+    uint sign = (floatBitsToUint(a) ^ floatBitsToUint(b)) & 0x80000000u;
+    if (isnan(a) || isnan(b) || (a == 0.0 && b == 0.0) || (isinf(a) && isinf(b)))
+        return uintBitsToFloat(0x7fc00000u);
+    if (b == 0.0 || isinf(a))
+        return uintBitsToFloat(sign | 0x7f800000u);
+    if (a == 0.0 || isinf(b))
+        return uintBitsToFloat(sign);
+    MATC_PRECISE float q = a / b;
+    return q;
+}
+vec3 matc_divide(vec3 a, vec3 b)
+{
+    return vec3(matc_divide1(a.x, b.x), matc_divide1(a.y, b.y), matc_divide1(a.z, b.z));
+}
+"""),
     "matc_minimum": Helper("""\
 // Clamp min: IEEE 754-2019 minimum.  GLSL's min() leaves NaN and the sign of
 // zero to the driver; here NaN in gives NaN out and -0.0 is below +0.0.
@@ -220,9 +243,6 @@ class Needs:
             self.helper(d)
         self.helpers.setdefault(name, None)
         return name
-
-
-_FOLD_UNLINKED = (FragmentType.BLENDER, FragmentType.CLAMP, FragmentType.MATRIX, FragmentType.RAMP)
 
 
 class _Emit:
@@ -295,21 +315,15 @@ class _Emit:
         return list(refs(frag))
 
     def run(self, root: int) -> str:
-        # A blender, clamp, matrix or ramp whose inputs are all unlinked (black,
-        # or such fragments) has no surface input: write the value the folder
-        # computes for it (at -O1 it already has).  The evaluator computes
-        # the same on Python floats, except that its float32 ramp compares with
-        # float32 positions part of the way (see matc-glsl(7)).
-        unlinked: dict[int, tuple] = {}
+        # Every fragment whose value the folder knows (a constant subgraph, at
+        # -O0 too) is written as that value, float64 rounded once, exactly as
+        # the evaluator takes it: -O0 and -O1 give the same shader values.
+        consts = known_constants(self.m)
         for i in self.order(root):
             frag = self.m.fragments[i]
             self.current = i
-            rule = RULES[frag.TYPE]
-            ins = self.inputs(i, frag)
-            if (frag.TYPE in _FOLD_UNLINKED and rule.constant is not None
-                    and all(r in unlinked for r in ins)):
-                unlinked[i] = constant_value(frag, unlinked)
-                self.expr[i] = vec3_literal(unlinked[i])
+            if i in consts:
+                self.expr[i] = vec3_literal(consts[i])
                 continue
             self.expr[i] = EMITTERS[frag.TYPE](self, frag)
         return self.expr[root]
@@ -323,8 +337,8 @@ def _color(e: _Emit, f: Color) -> str:
 
 def _blender(e: _Emit, f: Blender) -> str:
     op = BLEND_OPS[f.type]
-    if f.type == BlendType.FADE:
-        e.needs.helper("matc_fade")
+    if op.glsl.startswith("matc_"):
+        e.needs.helper(op.glsl.split("(", 1)[0])
     c = e.link(f.control) if f.type == BlendType.FADE else ""
     return e.local(f, op.glsl.format(a=e.link(f.data_a), b=e.link(f.data_b), c=c))
 
@@ -369,12 +383,16 @@ def _ramp(e: _Emit, f: Ramp) -> str:
         cond = f"v < {p1}" if sorted_ else f"v >= {p0} && v < {p1}"
         if f.type == RampType.SQUARE:
             body = f"{out} = (v - {p0}) <= ({p1} - v) ? {c0} : {c1};"
+        elif pos32[k + 1] == math.inf or pos32[k] == -math.inf:
+            # semantics.ramp_weight: an infinite end leaves the finite end's colour
+            body = f"{out} = {c0 if pos32[k + 1] == math.inf else c1};"
         else:
             t = f"(v - {p0}) / ({p1} - {p0})"
             body = f"MATC_PRECISE float t = {t}; "
             if f.type == RampType.SMOOTH:
                 body += "t = t * t * (3.0 - 2.0 * t); "
-            body += f"{out} = {c0} * (1.0 - t) + {c1} * t;"
+            # semantics.ramp_mix: a weight of exactly 0 or 1 selects
+            body += f"{out} = t == 0.0 ? {c0} : t == 1.0 ? {c1} : {c0} * (1.0 - t) + {c1} * t;"
         L.append(f"        else if ({cond}) {{ {body} }}")
     if not sorted_:
         L.append(f"        else {out} = {C[-1]};")

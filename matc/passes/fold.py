@@ -117,6 +117,21 @@ def _identity_target(frag, const):
 
 def fold_constants_counted(material: Material) -> tuple[Material, FoldStats]:
     """``fold_constants`` and how many of each rule it applied."""
+    folded, stats, _ = _fold(material)
+    return folded, stats
+
+
+def known_constants(material: Material) -> dict[int, tuple]:
+    """Every fragment whose value the folder knows, id -> its float64 triple:
+    colours, the fragments it folds, and those an identity bypasses onto a
+    constant (a fade of a surface value and a constant with control 0).  The
+    evaluator and the GLSL writer take these values as they are, so a graph at
+    -O0 shows, in any precision, what its optimised graph shows: one rounding
+    of the exact value, never float32 arithmetic on the way to it."""
+    return _fold(material)[2]
+
+
+def _fold(material: Material) -> tuple[Material, FoldStats, dict[int, tuple]]:
     frags = material.fragments
     alias: dict[int, int] = {}          # replaced id -> the id its users now link to
     const: dict[int, tuple] = {}        # id -> value, for fragments now known constant
@@ -143,6 +158,8 @@ def fold_constants_counted(material: Material) -> tuple[Material, FoldStats]:
         target = _identity_target(frag, const)
         if target is not None and target in frags and not isinstance(frags[target], Output):
             alias[fid] = target
+            if target in const:
+                const[fid] = const[target]
             n_ident += 1
         elif isinstance(frag, Clamp) and isinstance(new.get(frag.data), Clamp) \
                 and new[frag.data].min is frag.min:
@@ -152,12 +169,12 @@ def fold_constants_counted(material: Material) -> tuple[Material, FoldStats]:
             n_clamp += 1
         new[fid] = frag
     if n_const + n_ident + n_clamp == 0:
-        return material, FoldStats()
+        return material, FoldStats(), const
     out = {fid: new[fid] if fid in new else relink(f, alias) for fid, f in frags.items()}
     bindings = tuple(b if b.fragment not in alias else dataclasses.replace(b, fragment=alias[b.fragment])
                      for b in material.bindings)
     folded = dataclasses.replace(material, fragments=out, bindings=bindings)
-    return folded, FoldStats(n_const, n_ident, n_clamp)
+    return folded, FoldStats(n_const, n_ident, n_clamp), const
 
 
 def fold_constants(material: Material) -> Material:
