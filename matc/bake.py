@@ -42,7 +42,7 @@ from . import __version__
 from .atomic import atomic_path
 from .context import BakeContext
 from .diagnostics import MatcError, diag
-from .evaluate import evaluate, plane_points, sample_offsets
+from .evaluate import evaluate, image_size_problems, plane_points, sample_offsets
 from .ir import Material
 
 #: Surface points evaluated at once (a band is this many points, at least one row).
@@ -126,9 +126,7 @@ def get_engine(name: str) -> Callable:
 
 def check_settings(settings: BakeSettings) -> None:
     """Usage errors in ``settings``, as MatcError(E901)."""
-    bad = []
-    if not (1 <= settings.width <= 1 << 20 and 1 <= settings.height <= 1 << 20):
-        bad.append(f"size {settings.width}x{settings.height}: each side must be 1 to {1 << 20}")
+    bad = image_size_problems(settings.width, settings.height, settings.samples)
     if settings.precision not in PRECISIONS:
         bad.append(f"precision must be float32 or float64, not '{settings.precision}'")
     if settings.format not in FORMATS:

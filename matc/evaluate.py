@@ -59,6 +59,7 @@ import numpy as np
 from . import noise as noise_mod
 from .context import BakeContext, eye_frame, normalize
 from .diagnostics import Diagnostic, MatcError, diag
+from .limits import MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, MAX_ROW_SAMPLES, MAX_SAMPLES
 from .ir import (Alternative, Animation, Blender, BlendType, Color, Fragment, Geometry, Light,
                  LightType, Material, Matrix, Noise, Output, Reflection, Texture, Transparency,
                  View, Volume, ref_fields)
@@ -693,10 +694,24 @@ def evaluate(material: Material, output: str = "color", side: str = "front", *, 
 
 def sample_offsets(samples: int) -> np.ndarray:
     """Sub-pixel offsets of a k x k stratified grid (samples = k*k), in [0, 1)."""
+    if not 1 <= samples <= MAX_SAMPLES or math.isqrt(samples) ** 2 != samples:
+        raise MatcError([diag("E901", f"--samples must be a square from 1 to {MAX_SAMPLES} (1, 4, 9, "
+                                      f"16, ...), not {samples}")])
     k = math.isqrt(samples)
-    if k * k != samples or samples < 1:
-        raise MatcError([diag("E901", f"--samples must be a square (1, 4, 9, 16, ...), not {samples}")])
     return (np.arange(k, dtype=np.float64) + 0.5) / k
+
+
+def image_size_problems(width: int, height: int, samples: int, max_side: int = MAX_IMAGE_SIDE) -> list[str]:
+    """Why a ``width`` x ``height`` image at ``samples`` per pixel is refused
+    (matc.limits): one line each; empty when it is accepted."""
+    if not (1 <= width <= max_side and 1 <= height <= max_side):
+        return [f"size {width}x{height}: each side must be 1 to {max_side} pixels"]
+    if width * height > MAX_IMAGE_PIXELS:
+        return [f"size {width}x{height}: at most {MAX_IMAGE_PIXELS} pixels"]
+    if 1 <= samples and width * samples > MAX_ROW_SAMPLES:
+        return [f"size {width} with {samples} samples per pixel: a row holds at most {MAX_ROW_SAMPLES} "
+                f"samples (width x samples), which bounds the memory of a bake"]
+    return []
 
 
 def plane_points(width: int, height: int, *, context: Optional[BakeContext] = None, samples: int = 1,

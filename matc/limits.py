@@ -20,5 +20,15 @@ MAX_NESTING = 100_000
 MAX_BITMAP_TEXELS = 1 << 28
 #: Pixels one bake, preview or bench image may have (width x height).
 MAX_IMAGE_PIXELS = 1 << 30
-#: Samples per pixel a bake may ask for.
+#: Pixels along one side of a bake (libpng refuses sides above 1,000,000).
+MAX_IMAGE_SIDE = 1 << 16
+#: Samples per pixel a bake or preview may ask for (a square: 32 x 32).
 MAX_SAMPLES = 1024
+#: Samples in one pixel row (width x samples per pixel).  A bake is evaluated
+#: in bands of whole rows, so this bounds the memory of any accepted bake:
+#: measured, a band of this many points of the stdlib marble peaks at about
+#: 120 MB with two threads (2^20 points: 454 MB).
+MAX_ROW_SAMPLES = 1 << 18
+#: Side of a preview, which holds its whole image (float64 RGB, 24 bytes a
+#: pixel: 400 MB at this size).
+MAX_PREVIEW_SIZE = 4096

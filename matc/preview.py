@@ -53,8 +53,9 @@ from . import __version__
 from .atomic import atomic_path
 from .context import BakeContext, LightSource, normalize
 from .diagnostics import MatcError, diag
-from .evaluate import evaluate, needed, output_root, sample_offsets
+from .evaluate import evaluate, image_size_problems, needed, output_root, sample_offsets
 from .ir import Geometry, Material, Transparency
+from .limits import MAX_PREVIEW_SIZE
 
 VIEW_HALF = 1.15            # half the image's extent in world units: a margin around the sphere
 CHECKER_CELLS = 8           # checker cells across the image
@@ -64,7 +65,7 @@ CHECKER_MEAN = tuple((a + b) / 2 for a, b in zip(CHECKER_LIGHT, CHECKER_DARK))
 BACKDROP_Z = -2.0
 NAN_COLOR = (1.0, 0.0, 1.0)
 BAND_SAMPLES = 1 << 18      # samples evaluated at once (memory stays bounded at any size)
-MAX_SIZE = 8192
+MAX_SIZE = MAX_PREVIEW_SIZE
 
 #: The preview's own lights, used when the context still has the bake default.
 PREVIEW_LIGHTS = (
@@ -85,9 +86,7 @@ class PreviewSettings:
     cutaway: str = "auto"
 
     def check(self) -> None:
-        bad = []
-        if not 1 <= self.size <= MAX_SIZE:
-            bad.append(f"--size {self.size}: give 1 to {MAX_SIZE} pixels")
+        bad = image_size_problems(self.size, self.size, self.samples, MAX_SIZE)
         if self.precision not in PRECISIONS:
             bad.append(f"precision must be float32 or float64, not '{self.precision}'")
         if self.cutaway not in CUTAWAY:

@@ -58,7 +58,8 @@ def wire_names() -> st.SearchStrategy[str]:
 
 def _ramp_points(floats):
     positions = st.lists(floats.filter(lambda x: x == x), min_size=1, max_size=RAMP_MAX_POINTS,
-                         unique_by=lambda x: x).map(sorted)
+                         unique_by=lambda x: x).map(sorted).filter(lambda ps: ps[0] > ps[0] - 1)
+    # (a first position where p - 1 == p, +-inf included, is E208: see validate)
     return positions.flatmap(lambda ps: st.tuples(*[
         st.builds(RampPoint, st.just(p), floats, floats, floats) for p in ps]))
 

@@ -140,8 +140,11 @@ def _matrices():
 
 @st.composite
 def _ramp_points(draw):
-    pos = sorted(set(draw(st.lists(st.sampled_from((-INF, -1.0, -0.0, 0.25, 0.5, 1.0, 2.0, INF)),
+    # no ramp starts at +-inf (E208; the reference sender would drop the point)
+    pos = sorted(set(draw(st.lists(st.sampled_from((-1.0, -0.0, 0.25, 0.5, 1.0, 2.0, INF)),
                                    min_size=1, max_size=5))))
+    if pos[0] == INF:
+        pos = [2.0, INF]
     return tuple(RampPoint(p, *draw(triples)) for p in pos)
 
 

@@ -86,7 +86,7 @@ def test_nul_in_a_name():
     assert "NUL" in one(mat({1: Geometry("map\0u")}), "E200").message
 
 
-@pytest.mark.parametrize("positions", [(0.0, 0.0), (1.0, 0.5), (0.0, math.nan), (math.nan, 1.0)])
+@pytest.mark.parametrize("positions", [(0.0, 0.0), (1.0, 0.5)])
 def test_ramp_positions_strictly_increasing(positions):
     pts = tuple(RampPoint(p, 0.0, 0.0, 0.0) for p in positions)
     d = one(mat({1: Ramp(mapping=100, points=pts)}), "E203")

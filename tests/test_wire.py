@@ -276,8 +276,10 @@ def test_dangling_link_is_refused_with_the_fragment_span():
     (Ramp(RampType.LINEAR, RampChannel.RED, None,
           (RampPoint(0.0, 0, 0, 0), RampPoint(0.0, 1, 1, 1))), "E203"),
     (Ramp(RampType.LINEAR, RampChannel.RED, None,
-          (RampPoint(0.0, 0, 0, 0), RampPoint(math.nan, 1, 1, 1))), "E203"),
-    (Ramp(RampType.LINEAR, RampChannel.RED, None, (RampPoint(math.nan, 0, 0, 0),)), "E203"),
+          (RampPoint(0.0, 0, 0, 0), RampPoint(math.nan, 1, 1, 1))), "E208"),
+    (Ramp(RampType.LINEAR, RampChannel.RED, None, (RampPoint(math.nan, 0, 0, 0),)), "E208"),
+    (Ramp(RampType.LINEAR, RampChannel.RED, None, (RampPoint(-math.inf, 0, 0, 0),)), "E208"),
+    (Ramp(RampType.LINEAR, RampChannel.RED, None, (RampPoint(1e17, 0, 0, 0),)), "E208"),
 ])
 def test_unsendable_fields_are_refused(frag, code):
     with pytest.raises(EncodeError) as e:
@@ -291,10 +293,12 @@ def test_plain_ints_for_enums_and_floats_are_sent():
 
 
 def test_infinite_ramp_positions_are_increasing():
-    pts = (RampPoint(-math.inf, 0, 0, 0), RampPoint(-0.0, 0, 0, 0), RampPoint(math.inf, 0, 0, 0))
+    # -inf cannot come first (the sender would drop the point): E208, above
+    pts = (RampPoint(-1.0, 0, 0, 0), RampPoint(-0.0, 0, 0, 0), RampPoint(math.inf, 0, 0, 0))
     data = one(Ramp(RampType.SQUARE, RampChannel.GREEN, None, pts))
     assert data[8:13] == h("00 01 ffff 03")
-    assert data[13:21] == h("00000000 fff00000") and data[45:53] == h("00000000 80000000")
+    assert data[13:21] == h("00000000 bff00000") and data[45:53] == h("00000000 80000000")
+    assert data[77:85] == h("00000000 7ff00000")
 
 
 def test_all_problems_are_reported_at_once():

@@ -25,8 +25,10 @@ What cannot be sent is refused, never silently altered: the encoder raises
 * an enumeration value the protocol does not define (E201), a value of the
   wrong type or out of its wire range (E200);
 * a ramp without points (E205: the sender drops it), with more than 46 points
-  (E204: no packet holds it) or with positions not strictly increasing, NaN
-  included (E203: the sender truncates the ramp there);
+  (E204: no packet holds it), with positions not strictly increasing (E203:
+  the sender truncates the ramp there), with a NaN position or a first
+  position p where p - 1 == p, +-inf included (E208: the sender sends it
+  with 0 points; see passes.validate.ramp_position_problem);
 * more than 0xFFFE fragments (E209), a node id that is not a u32 other than
   0xFFFFFFFF or an owner outside u8 (E901: these come from the command line).
 
@@ -36,7 +38,6 @@ here so that nothing wrong reaches the wire even when a pass misbehaves.
 from __future__ import annotations
 
 import heapq
-import math
 import struct
 from dataclasses import dataclass
 from enum import IntEnum
@@ -46,6 +47,7 @@ from ..diagnostics import Diagnostic, MatcError, diag
 from ..ir import (BOOL, ENUM, MATRIX16, MAX_FRAGMENTS, NAME, NAME_MAX_BYTES, NODE,
                   RAMP_MAX_POINTS, RAMP_POINTS, REAL, REF, Fragment, Material, Program,
                   RampPoint, Span, refs, wire_fields)
+from ..passes.validate import ramp_position_problem
 
 CMD_NODE_CREATE = 10
 CMD_FRAGMENT_CREATE = 68
@@ -229,13 +231,7 @@ def _field_problem(wf, v) -> Optional[tuple[str, str]]:
             if any(isinstance(x, bool) or not isinstance(x, (int, float))
                    for x in (p.pos, p.red, p.green, p.blue)):
                 return "E200", f"ramp point {p!r} holds a value that is not a number"
-        for i in range(1, len(v)):
-            if not v[i].pos > v[i - 1].pos:
-                return "E203", (f"point {i} at {v[i].pos!r} does not come after "
-                                f"{v[i - 1].pos!r}; the reference sender would stop there")
-        if math.isnan(v[0].pos):
-            return "E203", "the first point's position is NaN"
-        return None
+        return ramp_position_problem(v)
     if k == REF:
         if v is not None and (isinstance(v, bool) or not isinstance(v, int)):
             return "E200", f"expected a fragment id, got {v!r}"

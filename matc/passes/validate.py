@@ -9,6 +9,8 @@ Ranges matc enforces (E208), beyond what the kinds themselves imply:
 * ``refraction_index``: finite and > 0.  Indices below 1 are physical (leaving
   a denser medium), but 0, negatives, NaN and inf mean nothing to a refraction.
 * ``diffusion`` (volume): finite and >= 0, an amount of scattering.
+* Ramp positions: numbers (not NaN), and a first position the reference
+  sender keeps (see ramp_position_problem); E203 when they do not increase.
 * Colours (color, clamp limits, volume colour, ramp colours) and matrix
   coefficients are unrestricted: the text says values may lie outside [0, 1]
   "at both ends", and NaN/inf are legal values of the arithmetic (semantics.py).
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import math
 from enum import IntEnum
+from typing import Optional
 
 from ..diagnostics import Diagnostic, diag
 from ..ir import (BOOL, ENUM, MATRIX16, MAX_FRAGMENTS, NAME, NAME_MAX_BYTES, NO_NODE, NODE,
@@ -80,6 +83,34 @@ def _enum_values(enum) -> frozenset:
 
 def _enum_choices(enum) -> str:
     return ", ".join(f"{m.name.lower()} ({int(m)})" for m in enum)
+
+
+def ramp_position_problem(pts) -> Optional[tuple[str, str]]:
+    """(code, why) for ramp positions the reference sender does not send as
+    they are (wire-format.md, "Ramp rules"), else None.  ``pts``: RampPoints
+    whose fields are numbers.
+
+    * A NaN position is no number (E208).
+    * The sender keeps the first point only if ``p > p - 1`` (double
+      arithmetic): a first position of +-inf, or so large that ``p - 1 == p``
+      (2^53 and beyond), makes it send the ramp with 0 points, which a server
+      relays and which makes receivers drop the rest of their packet (E208).
+    * It stops at the first position not strictly above the one before (E203).
+    """
+    for i, p in enumerate(pts):
+        if p.pos != p.pos:
+            return "E208", f"point {i + 1} has position nan; positions must be numbers"
+    first = pts[0].pos
+    if not first > first - 1:
+        return "E208", (f"point 1 is at {first!r}, where p - 1 == p; the reference sender then sends "
+                        f"the ramp with 0 points, which makes receivers drop the rest of its packet: "
+                        f"start the ramp at a finite position of magnitude below 2^53")
+    for i in range(1, len(pts)):
+        a, b = pts[i - 1].pos, pts[i].pos
+        if not a < b:
+            return "E203", (f"point {i + 1} at position {b!r} does not come after point {i} at {a!r}; "
+                            f"positions must be strictly increasing")
+    return None
 
 
 def _required_links(frag) -> tuple[str, ...]:
@@ -207,16 +238,10 @@ class _Checker:
         if len(pts) > RAMP_MAX_POINTS:
             self.report("E204", fid, frag, f"{where} has {len(pts)} points; at most {RAMP_MAX_POINTS} fit "
                                            f"one packet")
-        for i in range(1, len(pts)):
-            a, b = pts[i - 1].pos, pts[i].pos
-            if not a < b:
-                self.report("E203", fid, frag,
-                            f"{where}: point {i + 1} at position {b!r} does not come after point {i} "
-                            f"at {a!r}; positions must be strictly increasing")
-                break
-        else:
-            if pts[0].pos != pts[0].pos:  # a lone NaN position: no order test can catch it
-                self.report("E208", fid, frag, f"{where}: point 1 has position nan; positions must be numbers")
+        problem = ramp_position_problem(pts)
+        if problem is not None:
+            code, why = problem
+            self.report(code, fid, frag, f"{where}: {why}")
 
     def links(self, fid, frag):
         for name in _required_links(frag):

@@ -38,6 +38,27 @@ vec3 matc_fade(vec3 a, vec3 b, vec3 c)
     return mix(mix(m, b, equal(c, vec3(0.0))), a, equal(c, vec3(1.0)));
 }
 
+// Blender DIVIDE: IEEE 754 division.  Compilers fold a division by a constant
+// 0.0, or of one, to 0.0 (Mesa does, in precise code too); here x / 0 is a
+// signed infinity, 0 / x a signed zero, 0 / 0 and inf / inf NaN, and NaN
+// propagates.  Only finite, non-zero operands reach the driver's division.
+float matc_divide1(float a, float b)
+{
+    uint sign = (floatBitsToUint(a) ^ floatBitsToUint(b)) & 0x80000000u;
+    if (isnan(a) || isnan(b) || (a == 0.0 && b == 0.0) || (isinf(a) && isinf(b)))
+        return uintBitsToFloat(0x7fc00000u);
+    if (b == 0.0 || isinf(a))
+        return uintBitsToFloat(sign | 0x7f800000u);
+    if (a == 0.0 || isinf(b))
+        return uintBitsToFloat(sign);
+    MATC_PRECISE float q = a / b;
+    return q;
+}
+vec3 matc_divide(vec3 a, vec3 b)
+{
+    return vec3(matc_divide1(a.x, b.x), matc_divide1(a.y, b.y), matc_divide1(a.z, b.z));
+}
+
 // Clamp min: IEEE 754-2019 minimum.  GLSL's min() leaves NaN and the sign of
 // zero to the driver; here NaN in gives NaN out and -0.0 is below +0.0.
 float matc_minimum1(float a, float b)
@@ -352,7 +373,7 @@ vec3 matc_every_fragment_color_front(MatcSurface s)
         if (isnan(v)) t7 = vec3(uintBitsToFloat(0x7fc00000u));
         else if (v <= -1.0) t7 = vec3(1.0, 0.0, 0.0);
         else if (v >= 1.0) t7 = vec3(0.0, 0.0, 1.0);
-        else if (v < 1.0) { MATC_PRECISE float t = (v - -1.0) / (1.0 - -1.0); t7 = vec3(1.0, 0.0, 0.0) * (1.0 - t) + vec3(0.0, 0.0, 1.0) * t; }
+        else if (v < 1.0) { MATC_PRECISE float t = (v - -1.0) / (1.0 - -1.0); t7 = t == 0.0 ? vec3(1.0, 0.0, 0.0) : t == 1.0 ? vec3(0.0, 0.0, 1.0) : vec3(1.0, 0.0, 0.0) * (1.0 - t) + vec3(0.0, 0.0, 1.0) * t; }
     }
     MATC_PRECISE vec3 t8 = matc_noise2(t0);   // n2
     MATC_PRECISE vec3 t9 = matc_fade(t3, t7, t8);
@@ -365,8 +386,8 @@ vec3 matc_every_fragment_color_front(MatcSurface s)
         if (isnan(v)) t13 = vec3(uintBitsToFloat(0x7fc00000u));
         else if (v <= 0.0) t13 = vec3(0.1);
         else if (v >= 1.0) t13 = vec3(0.9);
-        else if (v < 0.3) { MATC_PRECISE float t = (v - 0.0) / (0.3 - 0.0); t = t * t * (3.0 - 2.0 * t); t13 = vec3(0.1) * (1.0 - t) + vec3(0.5) * t; }
-        else if (v < 1.0) { MATC_PRECISE float t = (v - 0.3) / (1.0 - 0.3); t = t * t * (3.0 - 2.0 * t); t13 = vec3(0.5) * (1.0 - t) + vec3(0.9) * t; }
+        else if (v < 0.3) { MATC_PRECISE float t = (v - 0.0) / (0.3 - 0.0); t = t * t * (3.0 - 2.0 * t); t13 = t == 0.0 ? vec3(0.1) : t == 1.0 ? vec3(0.5) : vec3(0.1) * (1.0 - t) + vec3(0.5) * t; }
+        else if (v < 1.0) { MATC_PRECISE float t = (v - 0.3) / (1.0 - 0.3); t = t * t * (3.0 - 2.0 * t); t13 = t == 0.0 ? vec3(0.5) : t == 1.0 ? vec3(0.9) : vec3(0.5) * (1.0 - t) + vec3(0.9) * t; }
     }
     MATC_PRECISE vec3 t14 = matc_fade(t12, t13, matc_animation_pulse);
     MATC_PRECISE vec3 t15 = (t4 * vec3(7.0));
@@ -374,7 +395,7 @@ vec3 matc_every_fragment_color_front(MatcSurface s)
     MATC_PRECISE vec3 t17 = (t14 * t16);
     MATC_PRECISE vec3 t18 = matc_sample(matc_bitmap_5, t4.x, t4.y, true, ivec3(1, 0, -1));   // smooth
     MATC_PRECISE vec3 t19 = (t18 + vec3(2.0));
-    MATC_PRECISE vec3 t20 = (t17 / t19);
+    MATC_PRECISE vec3 t20 = matc_divide(t17, t19);
     MATC_PRECISE vec3 t21 = (t9 - t20);   // mixed
     MATC_PRECISE vec3 t22 = matc_minimum(t21, vec3(1.0));
     MATC_PRECISE vec3 t23 = matc_maximum(t22, vec3(-1.0));   // limited

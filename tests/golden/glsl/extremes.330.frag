@@ -18,6 +18,27 @@ struct MatcSurface
     vec3 layer_c;   // geometry layer 'c' (XYZ as is; a scalar layer in all three)
 };
 
+// Blender DIVIDE: IEEE 754 division.  Compilers fold a division by a constant
+// 0.0, or of one, to 0.0 (Mesa does, in precise code too); here x / 0 is a
+// signed infinity, 0 / x a signed zero, 0 / 0 and inf / inf NaN, and NaN
+// propagates.  Only finite, non-zero operands reach the driver's division.
+float matc_divide1(float a, float b)
+{
+    uint sign = (floatBitsToUint(a) ^ floatBitsToUint(b)) & 0x80000000u;
+    if (isnan(a) || isnan(b) || (a == 0.0 && b == 0.0) || (isinf(a) && isinf(b)))
+        return uintBitsToFloat(0x7fc00000u);
+    if (b == 0.0 || isinf(a))
+        return uintBitsToFloat(sign | 0x7f800000u);
+    if (a == 0.0 || isinf(b))
+        return uintBitsToFloat(sign);
+    MATC_PRECISE float q = a / b;
+    return q;
+}
+vec3 matc_divide(vec3 a, vec3 b)
+{
+    return vec3(matc_divide1(a.x, b.x), matc_divide1(a.y, b.y), matc_divide1(a.z, b.z));
+}
+
 vec3 matc_extremes_color_front(MatcSurface s)
 {
     MATC_PRECISE vec3 t0 = vec3(s.layer_a.x, s.layer_b.y, s.layer_c.z);   // g
@@ -29,7 +50,7 @@ vec3 matc_extremes_color_front(MatcSurface s)
 vec3 matc_extremes_color_back(MatcSurface s)
 {
     MATC_PRECISE vec3 t0 = vec3(s.layer_a.x, s.layer_b.y, s.layer_c.z);   // g
-    MATC_PRECISE vec3 t1 = (t0 / vec3(0.0, uintBitsToFloat(0x80000000u), uintBitsToFloat(0x7f800000u)));
+    MATC_PRECISE vec3 t1 = matc_divide(t0, vec3(0.0, uintBitsToFloat(0x80000000u), uintBitsToFloat(0x7f800000u)));
     return t1;
 }
 
