@@ -145,13 +145,17 @@ def _usage(msg: str) -> MatcError:
     return MatcError([diag("E901", msg)])
 
 
-def parse_numbers(text: str, n: Optional[int], what: str) -> tuple:
+def parse_numbers(text: str, n: Optional[int], what: str, finite: bool = False) -> tuple:
+    """Comma-separated numbers; ``finite``: NaN and infinities are refused too
+    (scene geometry and light; a layer's value may be any number)."""
     try:
         vals = tuple(float(p) for p in text.split(","))
     except ValueError:
         raise _usage(f"{what}: '{text}' is not a list of numbers")
     if n is not None and len(vals) != n:
         raise _usage(f"{what}: '{text}' has {len(vals)} numbers, expected {n}")
+    if finite and not all(math.isfinite(v) for v in vals):
+        raise _usage(f"{what}: '{text}' holds a number that is not finite")
     return vals
 
 
@@ -196,10 +200,10 @@ def parse_light(text: str) -> Optional[LightSource]:
     kind = parts[0]
     if kind not in ("directional", "point") or len(parts) not in (2, 3):
         raise _usage(f"--light '{text}': expected directional:X,Y,Z[:R,G,B], point:X,Y,Z[:R,G,B] or none")
-    vec = parse_numbers(parts[1], 3, "--light")
+    vec = parse_numbers(parts[1], 3, "--light", finite=True)
     if kind == "directional":
         vec = normalize(vec, "light direction")
-    color = parse_numbers(parts[2], 3, "--light colour") if len(parts) == 3 else (1.0, 1.0, 1.0)
+    color = parse_numbers(parts[2], 3, "--light colour", finite=True) if len(parts) == 3 else (1.0, 1.0, 1.0)
     return LightSource(kind, vec, color)
 
 
@@ -207,13 +211,13 @@ def parse_environment(text: str) -> Environment:
     """``uniform:R,G,B``, ``sky:ZENITH_RGB:GROUND_RGB``, ``image:FILE`` (or a bare file name)."""
     kind, sep, rest = text.partition(":")
     if kind == "uniform" and sep:
-        return Environment("uniform", color=parse_numbers(rest, 3, "--environment uniform"))
+        return Environment("uniform", color=parse_numbers(rest, 3, "--environment uniform", finite=True))
     if kind == "sky" and sep:
         z, s2, g = rest.partition(":")
         if not s2:
             raise _usage(f"--environment '{text}': expected sky:R,G,B:R,G,B (zenith, ground)")
-        return Environment("sky", zenith=parse_numbers(z, 3, "--environment zenith"),
-                           ground=parse_numbers(g, 3, "--environment ground"))
+        return Environment("sky", zenith=parse_numbers(z, 3, "--environment zenith", finite=True),
+                           ground=parse_numbers(g, 3, "--environment ground", finite=True))
     if kind == "image" and sep:
         return Environment("image", file=rest)
     if sep and len(kind) > 1:

@@ -59,6 +59,7 @@ import numpy as np
 from . import noise as noise_mod
 from .context import BakeContext, eye_frame, normalize
 from .diagnostics import Diagnostic, MatcError, diag
+from .display import display
 from .limits import MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, MAX_ROW_SAMPLES, MAX_SAMPLES
 from .ir import (Alternative, Animation, Blender, BlendType, Color, Fragment, Geometry, Light,
                  LightType, Material, Matrix, Noise, Output, Reflection, Texture, Transparency,
@@ -705,7 +706,7 @@ def image_size_problems(width: int, height: int, samples: int, max_side: int = M
     """Why a ``width`` x ``height`` image at ``samples`` per pixel is refused
     (matc.limits): one line each; empty when it is accepted."""
     if not (1 <= width <= max_side and 1 <= height <= max_side):
-        return [f"size {width}x{height}: each side must be 1 to {max_side} pixels"]
+        return [f"size {display(f'{width}x{height}')}: each side must be 1 to {max_side} pixels"]
     if width * height > MAX_IMAGE_PIXELS:
         return [f"size {width}x{height}: at most {MAX_IMAGE_PIXELS} pixels"]
     if 1 <= samples and width * samples > MAX_ROW_SAMPLES:

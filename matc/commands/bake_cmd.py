@@ -6,7 +6,10 @@ import sys
 
 import click
 
+from ..display import display
+from ..limits import MAX_SAMPLES
 from .common import INPUT_KINDS, build_context, color_option, input_kind, show, trouble, vml_bitmaps
+from .preview_cmd import FINITE
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -15,7 +18,8 @@ def _size(text: str) -> tuple[int, int]:
         width = int(w)
         height = int(h) if x else width
     except ValueError:
-        raise click.BadParameter(f"'{text}' is not W or WxH (e.g. 1024 or 2048x1024)", param_hint="--size")
+        raise click.BadParameter(f"'{display(text)}' is not W or WxH (e.g. 1024 or 2048x1024)",
+                                 param_hint="--size")
     return width, height
 
 
@@ -51,7 +55,7 @@ class _Progress:
               help="Output label to bake: color, displacement (a one-channel height), or another label.")
 @click.option("--side", type=click.Choice(["front", "back"]), default="front", show_default=True)
 @click.option("--size", default="1024", show_default=True, help="W or WxH pixels.")
-@click.option("--samples", type=int, default=1, show_default=True,
+@click.option("--samples", type=click.IntRange(1, MAX_SAMPLES), default=1, show_default=True,
               help="Samples per pixel, a square (1, 4, 9, 16...): a stratified grid, box-filtered.")
 @click.option("--precision", type=click.Choice(["float32", "float64"]), default="float32", show_default=True,
               help="float32: fast path; float64: the reference path.")
@@ -71,7 +75,7 @@ class _Progress:
 @click.option("--normal", metavar="X,Y,Z", help="The plane's normal (default 0,0,1).")
 @click.option("--view", metavar="X,Y,Z", help="Direction from the plane to the viewer (default 0,0,1).")
 @click.option("--alternative", type=click.Choice(["a", "b"]), help="Which path every alternative takes (default a).")
-@click.option("--time", "time_", type=float, help="The value of animation fragments (default 0).")
+@click.option("--time", "time_", type=FINITE, help="The value of animation fragments (default 0).")
 @click.option("--shrink-constant", is_flag=True, help="Write a bake whose pixels are all equal as 1x1.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no notes.")
 @click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True)

@@ -6,17 +6,21 @@ import sys
 
 import click
 
+from ..limits import MAX_IMAGE_SIDE, MAX_SAMPLES
 from .common import INPUT_KINDS, build_context, color_option, show, vml_bitmaps
 from .preview_cmd import context_options, exit_for, load_material
 
 
-def _ints(text: str, what: str) -> list[int]:
+def _ints(text: str, what: str, top: int) -> list[int]:
     try:
         vals = [int(p) for p in text.split(",") if p.strip()]
     except ValueError:
         raise click.BadParameter(f"'{text}' is not a comma-separated list of integers", param_hint=what)
     if not vals:
         raise click.BadParameter("give at least one value", param_hint=what)
+    bad = [v for v in vals if not 1 <= v <= top]
+    if bad:
+        raise click.BadParameter(f"{bad[0]} is not in the range 1 to {top}", param_hint=what)
     return vals
 
 
@@ -52,8 +56,8 @@ def command(file, material, label, side, sizes, samples_, precisions, repeat, me
     context lacks, 2 usage or I/O trouble.
     """
     from ..diagnostics import MatcError
-    size_list = _ints(sizes, "--sizes")
-    sample_list = _ints(samples_, "--samples")
+    size_list = _ints(sizes, "--sizes", MAX_IMAGE_SIDE)
+    sample_list = _ints(samples_, "--samples", MAX_SAMPLES)
     if quick:
         size_list, sample_list, memory = [64], [1, 4], "inline"
     try:

@@ -5,9 +5,31 @@ the same spellings as ``matc bake`` (see matc-bake(1)).
 """
 from __future__ import annotations
 
+import math
+
 import click
 
+from ..limits import MAX_PREVIEW_SIZE, MAX_SAMPLES
+
 from .common import INPUT_KINDS, build_context, color_option, input_kind, show, trouble, vml_bitmaps
+
+
+class FiniteFloat(click.ParamType):
+    """A float that is a number of the scene (a time): NaN and infinities are
+    usage errors, not values."""
+    name = "float"
+
+    def convert(self, value, param, ctx):
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            self.fail(f"{value!r} is not a number", param, ctx)
+        if not math.isfinite(x):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return x
+
+
+FINITE = FiniteFloat()
 
 
 def context_options(f):
@@ -24,7 +46,7 @@ def context_options(f):
                           "lights (repeatable)."),
         click.option("--environment", metavar="SPEC",
                      help="uniform:R,G,B, sky:R,G,B:R,G,B (zenith:ground) or image:FILE."),
-        click.option("--time", "time_", type=float, help="The value of animation fragments (default 0)."),
+        click.option("--time", "time_", type=FINITE, help="The value of animation fragments (default 0)."),
     ]
     for o in reversed(opts):
         f = o(f)
@@ -60,8 +82,9 @@ def exit_for(diags) -> int:
               help="The image to write: .png (8-bit sRGB) or .exr (linear half).")
 @click.option("-m", "--material", help="Which material of FILE (needed when it has several).")
 @click.option("--output", "label", default="color", show_default=True, help="Output label to show.")
-@click.option("--size", type=int, default=256, show_default=True, help="Width and height in pixels.")
-@click.option("--samples", type=int, default=4, show_default=True,
+@click.option("--size", type=click.IntRange(1, MAX_PREVIEW_SIZE), default=256, show_default=True,
+              help="Width and height in pixels.")
+@click.option("--samples", type=click.IntRange(1, MAX_SAMPLES), default=4, show_default=True,
               help="Samples per pixel, a square (1, 4, 9, 16...): a stratified grid, box-filtered.")
 @click.option("--precision", type=click.Choice(["float32", "float64"]), default="float32", show_default=True)
 @click.option("--cutaway", type=click.Choice(["auto", "always", "never"]), default="auto", show_default=True,
