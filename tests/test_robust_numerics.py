@@ -273,11 +273,14 @@ def test_ramps_with_an_infinite_start_are_defined_for_api_callers():
 def test_ramps_with_non_finite_values_on_gl(rtype):
     require_gl()
     from matc.gl_engine import evaluate_gl
-    for points, x, _ in RAMP_CASES:
+    for points, x, want in RAMP_CASES:
+        want = want[_BY_TYPE[rtype]] if isinstance(want, tuple) else want
         m = Material("m", {1: Geometry("k", "k", "k"), 2: _ramp(points, rtype), 9: Output("color", 2)})
         pts = _layer_points([x, 0.0, 0.25, 1.0, 7.0, -3.0, INF, -INF, NAN])
         ref = evaluate(m, points=pts, dtype=np.float32)
-        np.testing.assert_array_equal(f32_bits(evaluate_gl(m, points=pts)), f32_bits(ref))
+        got = evaluate_gl(m, points=pts)
+        np.testing.assert_array_equal(f32_bits(got), f32_bits(ref))
+        assert f32_bits(got[:1, 0])[0] == f32_bits([want])[0], (points, x, got[0, 0])
 
 
 # --------------------------------------------------------------------------- 4. ramp positions

@@ -13,7 +13,8 @@ so that a float32 GPU gets the float32 evaluator's answer:
   cannot fuse ``a*b + c`` into an fma that rounds once and so moves the
   overflow threshold;
 * helpers spell out what GLSL's built-ins leave open (``min`` with NaN, the
-  sign of zero).
+  sign of zero) and what compilers fold wrongly (``x / 0.0`` to 0.0);
+* a constant subgraph is the folder's value as a literal, at -O0 too.
 
 Forms: ``functions`` (to paste into an engine's shader), ``fragment`` (a
 complete fragment shader) and ``compute`` (a complete compute shader baking
