@@ -34,8 +34,10 @@ folder computes for constant subgraphs, because the arithmetic fragments
 with a numpy ``xp``.  float32 is the fast path and keeps every per-point
 operation in float32, noise included (it wraps its lattice exactly with fmod
 instead of widening to float64), so a float32 GLSL shader can match it.  The
-one float64 computation is per context, not per point: the mean (irradiance)
-of an image environment, rounded once to float32.
+float64 computations are per graph or per context, not per point: every
+constant subgraph, taken from the folder (``fold.known_constants``) so that
+-O0 and -O1 give the same pixels, and the mean (irradiance) of an image
+environment, each rounded once to float32.
 
 All numpy floating-point warnings are silenced: IEEE results (inf, NaN) are
 the documented values, see matc-language(7), section SEMANTICS.
