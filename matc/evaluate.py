@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import math
 import os
+import stat
 from dataclasses import dataclass
 from typing import Mapping, Optional
 
@@ -167,6 +168,8 @@ def load_image(path: str) -> Image:
         st = os.stat(path)
     except OSError as e:
         raise MatcError([diag("E703", f"cannot read image {path}: {e.strerror or e}")])
+    if not stat.S_ISREG(st.st_mode):      # a FIFO or a device would block or never end
+        raise MatcError([diag("E703", f"cannot read image {path}: it is not a regular file")])
     key = (os.path.abspath(path), st.st_mtime_ns, st.st_size)
     got = _IMAGES.get(key)
     if got is not None:

@@ -1,19 +1,119 @@
 """Every input matc reads, by kind: language source, matc JSON, protocol
 bytes, VML.  Each loader turns its input into materials plus diagnostics and
-never raises on bad input."""
+never raises on bad input.
+
+Every file matc reads goes through :func:`read_file`: only a regular file (or
+standard input, which may be a pipe), and at most a bounded number of bytes,
+so a device, a FIFO without a writer, /proc or a growing file can neither
+block matc nor exhaust its memory."""
 from __future__ import annotations
 
+import os
+import stat
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
 from .diagnostics import Diagnostic, diag
+from .display import display_path
+from .limits import MAX_DATA_BYTES, MAX_TEXT_BYTES
 from .report import remember_source
 
 KINDS = ("mat", "json", "bytes", "vml")
+TEXT_KINDS = ("mat", "json")
 _EXT = {".mat": "mat", ".json": "json", ".bin": "bytes", ".bytes": "bytes", ".verse": "bytes",
         ".vml": "vml", ".xml": "vml"}
+
+_NOT_REGULAR = ((stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"),
+                (stat.S_ISBLK, "a block device"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
+                (stat.S_ISSOCK, "a socket"))
+
+
+class ReadError(Exception):
+    """A file matc will not or cannot read; the message is one line, the reason."""
+
+
+def _kind_of(mode: int) -> str:
+    return next((what for test, what in _NOT_REGULAR if test(mode)), "not a regular file")
+
+
+def _mib(n: int) -> str:
+    return f"{n / (1 << 20):g} MiB"
+
+
+def read_file(path: str, limit: int = MAX_DATA_BYTES) -> bytes:
+    """The bytes of ``path`` ("-": standard input), at most ``limit`` of them.
+
+    Only a regular file is opened (stat first, so a device is never opened,
+    then O_NONBLOCK and fstat, so a FIFO swapped in meanwhile cannot block);
+    at most ``limit + 1`` bytes are read, so a file whose size stat does not
+    tell (/proc) or that grows cannot exhaust memory.  Raises ReadError."""
+    if path == "-":
+        return _read_stdin(limit)
+    shown = display_path(path)
+    try:
+        mode = os.stat(path).st_mode
+        if not stat.S_ISREG(mode):
+            raise ReadError(f"cannot read {shown}: it is {_kind_of(mode)}, not a regular file")
+        flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0) | \
+            getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_BINARY", 0)
+        fd = os.open(path, flags)
+    except (OSError, ValueError) as e:     # ValueError: a NUL in the name
+        raise ReadError(f"cannot read {shown}: {getattr(e, 'strerror', None) or e}") from None
+    try:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            raise ReadError(f"cannot read {shown}: it is {_kind_of(mode)}, not a regular file")
+        return _read_bounded(lambda n: os.read(fd, n), limit, shown)
+    except OSError as e:
+        raise ReadError(f"cannot read {shown}: {e.strerror or e}") from None
+    finally:
+        os.close(fd)
+
+
+def _read_stdin(limit: int) -> bytes:
+    stream = getattr(sys.stdin, "buffer", None)
+    if stream is None or stream.closed:
+        raise ReadError("cannot read standard input: it is closed")
+    try:
+        return _read_bounded(stream.read, limit, "standard input")
+    except (OSError, ValueError) as e:
+        raise ReadError(f"cannot read standard input: {getattr(e, 'strerror', None) or e}") from None
+
+
+def _read_bounded(read, limit: int, shown: str) -> bytes:
+    chunks, total = [], 0
+    while total <= limit:
+        chunk = read(min(1 << 20, limit + 1 - total))
+        if not chunk:
+            break
+        chunks.append(chunk)
+        total += len(chunk)
+    if total > limit:
+        raise ReadError(f"cannot read {shown}: it is larger than {_mib(limit)}, the most matc reads")
+    return b"".join(chunks)
+
+
+def read_text(path: str, limit: int = MAX_TEXT_BYTES) -> tuple[Optional[str], list[Diagnostic]]:
+    """A file as UTF-8 text; a failure is a diagnostic (E112), not an exception."""
+    name = "<stdin>" if path == "-" else path
+    try:
+        data = read_file(path, limit)
+    except ReadError as e:
+        return None, [diag("E112", str(e))]
+    return decode_text(data, name)
+
+
+def decode_text(data: bytes, name: str) -> tuple[Optional[str], list[Diagnostic]]:
+    try:
+        return data.decode("utf-8"), []
+    except UnicodeDecodeError as e:
+        from .ir import Span
+        line = data[:e.start].count(b"\n") + 1
+        col = e.start - (data.rfind(b"\n", 0, e.start) + 1) + 1
+        return None, [diag("E112", f"{display_path(name)} is not UTF-8 text (byte 0x{data[e.start]:02x})",
+                           Span(name, line, col, line, col + 1))]
 
 
 @dataclass
@@ -43,13 +143,23 @@ def sniff(path: str, data: bytes) -> str:
     return "mat"
 
 
-def read_input(path: str, kind: Optional[str] = None) -> Input:
+def _limit(kind: Optional[str]) -> int:
+    return MAX_TEXT_BYTES if kind in TEXT_KINDS else MAX_DATA_BYTES
+
+
+def read_input(path: str, kind: Optional[str] = None, data: Optional[bytes] = None) -> Input:
+    """Read and load ``path`` ("-": stdin); ``data``, when given, is its
+    content already read (by a command that had to look at it first)."""
     name = "<stdin>" if path == "-" else path
-    try:
-        data = sys.stdin.buffer.read() if path == "-" else Path(path).read_bytes()
-    except OSError as e:
-        return Input(name, kind or "mat", [], [diag("E112", f"cannot read {path}: {e.strerror or e}")])
+    if data is None:
+        try:
+            data = read_file(path, _limit(kind))
+        except ReadError as e:
+            return Input(name, kind or "mat", [], [diag("E112", str(e))])
     kind = kind or sniff(path, data)
+    if len(data) > _limit(kind):
+        return Input(name, kind, [], [diag("E112", f"cannot read {display_path(name)}: it is larger than "
+                                                   f"{_mib(_limit(kind))}, the most matc reads as text")])
     if kind == "bytes":
         from .backends.wire_decode import decode_stream
         res = decode_stream(data, source=name)
@@ -61,14 +171,9 @@ def read_input(path: str, kind: Optional[str] = None) -> Input:
             return Input(name, kind, [], [diag("E901", "this matc cannot read VML yet")])
         res = load_vml(data, name)
         return Input(name, kind, list(res.materials), list(res.diagnostics))
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as e:
-        line = data[:e.start].count(b"\n") + 1
-        col = e.start - (data.rfind(b"\n", 0, e.start) + 1) + 1
-        from .ir import Span
-        return Input(name, kind, [], [diag("E112", f"{name} is not UTF-8 text (byte 0x{data[e.start]:02x})",
-                                           Span(name, line, col, line, col + 1))])
+    text, errs = decode_text(data, name)
+    if text is None:
+        return Input(name, kind, [], errs)
     remember_source(name, text)
     if kind == "json":
         from .backends.json_graph import from_json

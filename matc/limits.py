@@ -22,3 +22,15 @@ MAX_BITMAP_TEXELS = 1 << 28
 MAX_IMAGE_PIXELS = 1 << 30
 #: Samples per pixel a bake may ask for.
 MAX_SAMPLES = 1024
+#: Longest diagnostic message shown (it may quote a path or a list of them).
+MAX_MESSAGE_CHARS = 1000
+#: Notes shown under one diagnostic (the rest are counted).
+MAX_NOTES_SHOWN = 10
+#: Diagnostics of one code shown for one file; the rest are counted in one
+#: note.  50 is more of one finding than any real file has (the stdlib and the
+#: test corpus have at most a handful), and keeps one code of one file under
+#: ~50 KB of report in any format, so a hostile file (250 unlinked outputs,
+#: 1,000 duplicate ids) cannot make megabytes of diagnostics.
+MAX_DIAGNOSTICS_PER_CODE = 50
+#: Longest import name (the whole quoted path); NAME_MAX is 255 on most systems.
+MAX_IMPORT_NAME_CHARS = 255

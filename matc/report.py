@@ -1,83 +1,197 @@
 """Rendering diagnostics at the edge: text (gcc style with a caret), JSON,
-SARIF 2.1.0 and GitHub workflow commands."""
+SARIF 2.1.0 and GitHub workflow commands.
+
+Everything that came from an input (messages, notes, file names, source
+lines) passes through :func:`matc.display.display`, so no format carries a raw
+control character.  Output is bounded whatever the input: a source line shows
+as an excerpt of at most ``MAX_EXCERPT_CHARS``, and at most
+``MAX_DIAGNOSTICS_PER_CODE`` diagnostics of one code are shown per file, the
+rest counted in one note.  Source lines come only from texts a loader
+remembered (:func:`remember_source`); this module never reads a file."""
 from __future__ import annotations
 
 import json
+from array import array
 from pathlib import Path
 from typing import Iterable, Optional
 
 from . import __version__
-from .diagnostics import CODES, Diagnostic, Severity
+from .diagnostics import CODES, Diagnostic, Note, Severity
+from .display import display
 from .ir import Span
+from .limits import MAX_DIAGNOSTICS_PER_CODE, MAX_EXCERPT_CHARS, MAX_MESSAGE_CHARS, MAX_NOTES_SHOWN
 
 _SOURCES: dict[str, str] = {}
+_LINE_STARTS: dict[str, array] = {}
 
 
 def remember_source(path: str, text: str) -> None:
-    """Keep the text of a file (or of stdin) so carets can be drawn under it."""
+    """Keep the text of a file (or of stdin) so carets can be drawn under it.
+    Only text sources are remembered: a binary stream has no lines to show."""
     _SOURCES[path] = text
+    _LINE_STARTS.pop(path, None)
 
 
-def _line(path: str, n: int) -> Optional[str]:
+def _line_starts(path: str, text: str) -> array:
+    starts = _LINE_STARTS.get(path)
+    if starts is None:
+        starts, i = array("q", [0]), text.find("\n")
+        while i >= 0:
+            starts.append(i + 1)
+            i = text.find("\n", i + 1)
+        _LINE_STARTS[path] = starts
+    return starts
+
+
+def _line_bounds(path: str, n: int) -> Optional[tuple[str, int, int]]:
+    """(text, start, end) of line ``n`` of a remembered source, without its
+    line end; never a copy of the line, which may be megabytes long."""
     text = _SOURCES.get(path)
     if text is None:
-        try:
-            text = Path(path).read_text(encoding="utf-8", errors="replace")
-        except OSError:
-            return None
-        _SOURCES[path] = text
-    lines = text.split("\n")
-    return lines[n - 1].rstrip("\r") if 0 < n <= len(lines) else None
+        return None
+    starts = _line_starts(path, text)
+    if not 0 < n <= len(starts):
+        return None
+    start = starts[n - 1]
+    end = starts[n] - 1 if n < len(starts) else len(text)
+    if end > start and text[end - 1] == "\r":
+        end -= 1
+    return text, start, end
+
+
+def _shown(s: str) -> str:
+    return display(s, limit=None, keep_tab=True)
+
+
+def _width(ch: str) -> int:
+    return len(_shown(ch))
+
+
+def _window(src: str, col0: int, whole: bool) -> tuple[int, int]:
+    """Columns [a, b) of ``src`` to show: all of it when it is the whole line
+    and fits, else a window of at most MAX_EXCERPT_CHARS shown characters
+    that starts a quarter of that before ``col0``."""
+    if whole and len(src) <= MAX_EXCERPT_CHARS and len(_shown(src)) <= MAX_EXCERPT_CHARS:
+        return 0, len(src)
+    budget = MAX_EXCERPT_CHARS - 2             # room for the two "…"
+    a, used = col0, 0
+    while a > 0 and used + _width(src[a - 1]) <= budget // 4:
+        a -= 1
+        used += _width(src[a])
+    b = col0
+    while b < len(src) and used + _width(src[b]) <= budget:
+        used += _width(src[b])
+        b += 1
+    return a, b
 
 
 def _caret(span: Span) -> list[str]:
-    src = _line(span.file, span.line)
-    if src is None:
+    """The excerpt of the span's line around the span, and a caret under it."""
+    bounds = _line_bounds(span.file, span.line)
+    if bounds is None:
         return []
-    col = max(span.col, 1)
-    end = span.end_col if span.end_line == span.line and span.end_col and span.end_col > col else col + 1
-    end = min(end, max(len(src) + 1, col + 1))
+    text, start, end = bounds
+    length = end - start
+    col = min(max(span.col, 1), length + 1) - 1
+    stop = span.end_col - 1 if span.end_line == span.line and span.end_col and span.end_col > span.col else col + 1
+    # Only the part of the line a window can reach is sliced out.
+    lo, hi = max(0, col - MAX_EXCERPT_CHARS), min(length, col + MAX_EXCERPT_CHARS)
+    src, col, stop = text[start + lo:start + hi], col - lo, stop - lo
+    a, b = _window(src, col, lo == 0 and hi == length)
+    head, tail = ("…" if lo + a > 0 else ""), ("…" if lo + b < length else "")
+    stop = max(min(stop, b), col + 1)
     # Tabs keep their width so the caret lines up under the same character.
-    pad = "".join("\t" if ch == "\t" else " " for ch in src[:col - 1])
-    return [f"    {src}", f"    {pad}^{'~' * (end - col - 1)}"]
+    pad = " " * len(head) + "".join("\t" if ch == "\t" else " " * _width(ch) for ch in src[a:col])
+    under = max(len(_shown(src[col:stop])), 1)
+    return [f"    {head}{_shown(src[a:b])}{tail}", f"    {pad}^{'~' * (under - 1)}"]
+
+
+def _message(s: str) -> str:
+    return display(s, limit=MAX_MESSAGE_CHARS)
+
+
+def _file(s: str) -> str:
+    return display(s, limit=None)
 
 
 def _where(span: Optional[Span], default: str) -> str:
-    return f"{span.file}:{span.line}:{span.col}" if span else default
+    return f"{_file(span.file)}:{span.line}:{span.col}" if span else default
+
+
+class _Capped:
+    """The diagnostics a report shows (at most MAX_DIAGNOSTICS_PER_CODE of
+    one code per file) and, per (file, code), how many it leaves out."""
+
+    def __init__(self, diags: Iterable[Diagnostic]):
+        self.all = list(diags)
+        self.shown: list[Diagnostic] = []
+        self.left_out: dict[tuple[Optional[str], str], int] = {}
+        seen: dict[tuple[Optional[str], str], int] = {}
+        for d in self.all:
+            key = (d.span.file if d.span else None, d.code)
+            seen[key] = seen.get(key, 0) + 1
+            if seen[key] <= MAX_DIAGNOSTICS_PER_CODE:
+                self.shown.append(d)
+            else:
+                self.left_out[key] = self.left_out.get(key, 0) + 1
+
+    def notes(self) -> list[tuple[Optional[str], str, str]]:
+        """(file, code, message) for each left-out group."""
+        return [(f, code, f"{n} more {code} diagnostic{'s' if n != 1 else ''}"
+                          f"{' in ' + _file(f) if f is not None else ''} not shown "
+                          f"(at most {MAX_DIAGNOSTICS_PER_CODE} of one code per file)")
+                for (f, code), n in self.left_out.items()]
+
+
+def _notes(d: Diagnostic) -> list[Note]:
+    """The notes of ``d`` shown, the last one saying how many were left out."""
+    notes = list(d.notes[:MAX_NOTES_SHOWN])
+    if len(d.notes) > MAX_NOTES_SHOWN:
+        notes.append(Note(f"{len(d.notes) - MAX_NOTES_SHOWN} more notes not shown"))
+    return notes
 
 
 def format_text(diags: Iterable[Diagnostic], default_file: str = "matc", color: bool = False) -> str:
+    capped = _Capped(diags)
     out = []
-    for d in diags:
+    for d in capped.shown:
         lvl = str(d.level)
         if color:
             c = {"error": "31", "warning": "35", "note": "36"}[lvl]
             lvl = f"\x1b[1;{c}m{lvl}\x1b[0m"
-        out.append(f"{_where(d.span, default_file)}: {lvl}: {d.message} [{d.code}]")
+        out.append(f"{_where(d.span, default_file)}: {lvl}: {_message(d.message)} [{d.code}]")
         if d.span:
             out += _caret(d.span)
-        for n in d.notes:
-            out.append(f"{_where(n.span, default_file)}: note: {n.message}")
+        for n in _notes(d):
+            out.append(f"{_where(n.span, default_file)}: note: {_message(n.message)}")
             if n.span and n.span != d.span:
                 out += _caret(n.span)
+    for f, code, msg in capped.notes():
+        out.append(f"{_file(f) if f is not None else default_file}: note: {msg} [{code}]")
     return "\n".join(out) + ("\n" if out else "")
 
 
 def _span_json(s: Optional[Span]):
     if s is None:
         return None
-    return {"file": s.file, "line": s.line, "column": s.col, "end_line": s.end_line, "end_column": s.end_col}
+    return {"file": _file(s.file), "line": s.line, "column": s.col, "end_line": s.end_line,
+            "end_column": s.end_col}
 
 
-def format_json(diags: list[Diagnostic]) -> str:
+def format_json(diags: Iterable[Diagnostic]) -> str:
+    capped = _Capped(diags)
     items = []
-    for d in diags:
-        items.append({"code": d.code, "rule": d.rule.name, "severity": str(d.level), "message": d.message,
-                      "location": _span_json(d.span),
-                      "notes": [{"message": n.message, "location": _span_json(n.span)} for n in d.notes]})
-    counts = {str(s): sum(1 for d in diags if d.level == s) for s in Severity}
+    for d in capped.shown:
+        items.append({"code": d.code, "rule": d.rule.name, "severity": str(d.level),
+                      "message": _message(d.message), "location": _span_json(d.span),
+                      "notes": [{"message": _message(n.message), "location": _span_json(n.span)}
+                                for n in _notes(d)]})
+    # The counts are of every diagnostic, shown or not: CI can gate on them.
+    counts = {str(s): sum(1 for d in capped.all if d.level == s) for s in Severity}
+    not_shown = [{"file": _file(f) if f is not None else None, "code": code, "count": n}
+                 for (f, code), n in capped.left_out.items()]
     return json.dumps({"format": "matc-diagnostics", "version": 1, "diagnostics": items,
-                       "counts": counts}, indent=2, sort_keys=False) + "\n"
+                       "counts": counts, "not_shown": not_shown}, indent=2, sort_keys=False) + "\n"
 
 
 _SARIF_LEVEL = {Severity.ERROR: "error", Severity.WARNING: "warning", Severity.NOTE: "note"}
@@ -88,14 +202,16 @@ def _sarif_location(s: Span, message: Optional[str] = None):
     if s.end_line:
         region["endLine"] = s.end_line
         region["endColumn"] = s.end_col
-    loc = {"physicalLocation": {"artifactLocation": {"uri": Path(s.file).as_posix()}, "region": region}}
+    loc = {"physicalLocation": {"artifactLocation": {"uri": _file(Path(s.file).as_posix())},
+                                "region": region}}
     if message:
-        loc["message"] = {"text": message}
+        loc["message"] = {"text": _message(message)}
     return loc
 
 
-def format_sarif(diags: list[Diagnostic]) -> str:
+def format_sarif(diags: Iterable[Diagnostic]) -> str:
     """SARIF 2.1.0, one run.  Every code is a rule whose id never changes."""
+    capped = _Capped(diags)
     codes = sorted(CODES)
     index = {c: i for i, c in enumerate(codes)}
     rules = [{"id": c, "name": CODES[c].name,
@@ -103,43 +219,54 @@ def format_sarif(diags: list[Diagnostic]) -> str:
               "helpUri": "man:matc-language(7)",
               "defaultConfiguration": {"level": _SARIF_LEVEL[CODES[c].severity]}} for c in codes]
     results = []
-    for d in diags:
+    for d in capped.shown:
         r = {"ruleId": d.code, "ruleIndex": index[d.code], "level": _SARIF_LEVEL[d.level],
-             "message": {"text": d.message}}
+             "message": {"text": _message(d.message)}}
         if d.span:
             r["locations"] = [_sarif_location(d.span)]
-        rel = [_sarif_location(n.span, n.message) for n in d.notes if n.span]
+        rel = [_sarif_location(n.span, n.message) for n in _notes(d) if n.span]
         for i, loc in enumerate(rel):
             loc["id"] = i
         if rel:
             r["relatedLocations"] = rel
         results.append(r)
-    doc = {"$schema": "https://json.schemastore.org/sarif-2.1.0.json", "version": "2.1.0",
-           "runs": [{"tool": {"driver": {"name": "matc", "version": __version__,
-                                         "informationUri": "https://example.invalid/matc",
-                                         "rules": rules}},
-                     "columnKind": "unicodeCodePoints", "results": results}]}
+    run = {"tool": {"driver": {"name": "matc", "version": __version__,
+                               "informationUri": "https://example.invalid/matc", "rules": rules}},
+           "columnKind": "unicodeCodePoints", "results": results}
+    if capped.left_out:
+        # What was left out is said once, as a notification, not as a result.
+        run["invocations"] = [{"executionSuccessful": True, "toolExecutionNotifications": [
+            {"level": "note", "message": {"text": msg}, "associatedRule": {"id": code, "index": index[code]}}
+            for _, code, msg in capped.notes()]}]
+    doc = {"$schema": "https://json.schemastore.org/sarif-2.1.0.json", "version": "2.1.0", "runs": [run]}
     return json.dumps(doc, indent=2) + "\n"
 
 
 def _gh_escape(s: str, prop: bool = False) -> str:
+    """Workflow-command escaping, after display() has escaped every control
+    character (so no newline can end the command early)."""
     s = s.replace("%", "%25").replace("\r", "%0D").replace("\n", "%0A")
     if prop:
         s = s.replace(":", "%3A").replace(",", "%2C")
     return s
 
 
-def format_github(diags: list[Diagnostic]) -> str:
+def format_github(diags: Iterable[Diagnostic]) -> str:
+    capped = _Capped(diags)
     out = []
-    for d in diags:
+    for d in capped.shown:
         kind = {Severity.ERROR: "error", Severity.WARNING: "warning", Severity.NOTE: "notice"}[d.level]
         props = []
         if d.span:
-            props += [f"file={_gh_escape(d.span.file, True)}", f"line={d.span.line}", f"col={d.span.col}"]
+            props += [f"file={_gh_escape(_file(d.span.file), True)}", f"line={d.span.line}", f"col={d.span.col}"]
             if d.span.end_line:
                 props += [f"endLine={d.span.end_line}", f"endColumn={d.span.end_col}"]
         props.append(f"title={_gh_escape(d.code + ' ' + d.rule.name, True)}")
-        out.append(f"::{kind} {','.join(props)}::{_gh_escape(d.message)}")
+        out.append(f"::{kind} {','.join(props)}::{_gh_escape(_message(d.message))}")
+    for f, code, msg in capped.notes():
+        props = ([f"file={_gh_escape(_file(f), True)}"] if f is not None else []) + \
+            [f"title={_gh_escape(code + ' not shown', True)}"]
+        out.append(f"::notice {','.join(props)}::{_gh_escape(msg)}")
     return "\n".join(out) + ("\n" if out else "")
 
 

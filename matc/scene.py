@@ -33,6 +33,7 @@ from .context import (DEFAULT_LAYERS, BakeContext, Environment, LightSource, POI
                       normalize)
 from .diagnostics import Diagnostic, MatcError, dedupe, diag
 from .ir import Alternative, Geometry, Material, Output, Texture, remap_refs
+from .limits import MAX_TEXT_BYTES
 
 SIDES = ("front", "back")
 
@@ -244,11 +245,11 @@ def parse_scene(data, path: str = "<scene>") -> Scene:
 
 def load_scene(path: str) -> Scene:
     """Read and check a scene file; raises MatcError(E702)."""
+    from .inputs import ReadError, read_file
     try:
-        with open(path, "rb") as f:
-            raw = f.read()
-    except OSError as e:
-        raise MatcError([diag("E702", f"cannot read scene {path}: {e.strerror or e}")])
+        raw = read_file(path, MAX_TEXT_BYTES)
+    except ReadError as e:       # "cannot read NAME: why"
+        raise MatcError([diag("E702", str(e).replace("cannot read ", "cannot read scene ", 1))])
     try:
         data = json.loads(raw.decode("utf-8"))
     except (UnicodeDecodeError, ValueError) as e:

@@ -154,11 +154,8 @@ def diag_usage(msg):
 def _sha256(path: str):
     if path == "-":
         return None
-    h = hashlib.sha256()
+    from ..inputs import ReadError, read_file
     try:
-        with open(path, "rb") as f:
-            for chunk in iter(lambda: f.read(1 << 20), b""):
-                h.update(chunk)
-    except OSError:
+        return hashlib.sha256(read_file(path)).hexdigest()
+    except ReadError:
         return None
-    return h.hexdigest()

@@ -92,13 +92,12 @@ def build_context(scene, layers, bitmaps, lights, environment, time_, alternativ
 def vml_bitmaps(file: str, input_format: str) -> dict:
     """The bitmap nodes of a VML input, as images the evaluator reads (the same
     pixels `matc import` writes out as EXR)."""
-    from ..inputs import sniff
+    from ..inputs import ReadError, read_file, sniff
     if file == "-" or input_format not in ("auto", "vml"):
         return {}
     try:
-        with open(file, "rb") as f:
-            data = f.read()
-    except OSError:
+        data = read_file(file)
+    except ReadError:           # reported when the materials are read
         return {}
     if input_format == "auto" and sniff(file, data) != "vml":
         return {}

@@ -4,7 +4,6 @@ from __future__ import annotations
 import difflib
 import os
 import sys
-from pathlib import Path
 
 import click
 
@@ -27,21 +26,16 @@ def command(files, check, show_diff, color):
     syntax errors (or, with --check, would change), 2 usage or I/O trouble.
     """
     from ..format import format_source
+    from ..inputs import read_text
 
     changed, failed, trouble = [], False, False
     for path in files:
         name = "<stdin>" if path == "-" else path
-        try:
-            raw = sys.stdin.buffer.read() if path == "-" else Path(path).read_bytes()
-        except OSError as e:
-            show([diag("E112", f"cannot read {path}: {e.strerror or e}")], color)
-            trouble = True
-            continue
-        try:
-            text = raw.decode("utf-8")
-        except UnicodeDecodeError as e:
-            show([diag("E112", f"{name} is not UTF-8 text (byte 0x{raw[e.start]:02x})")], color)
-            failed = True
+        text, errs = read_text(path)
+        if text is None:
+            show(errs, color)
+            trouble = trouble or any(d.span is None for d in errs)
+            failed = failed or any(d.span is not None for d in errs)
             continue
         from ..report import remember_source
         remember_source(name, text)

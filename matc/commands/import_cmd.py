@@ -1,7 +1,6 @@
 """matc import: VML, protocol bytes or matc JSON -> matc language source."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import click
@@ -33,7 +32,7 @@ def command(file, out, bitmap_dir, no_bitmaps, input_format, color):
     still written), 2 usage or I/O trouble.
     """
     from ..decompile import decompile, same_graph
-    from ..inputs import read_input, sniff
+    from ..inputs import ReadError, read_file, read_input, sniff
 
     kind = input_kind(input_format)
     name = "<stdin>" if file == "-" else file
@@ -45,9 +44,9 @@ def command(file, out, bitmap_dir, no_bitmaps, input_format, color):
     data = None
     if kind in (None, "vml"):
         try:
-            data = click.get_binary_stream("stdin").read() if file == "-" else Path(file).read_bytes()
-        except OSError as e:
-            show([diag("E112", f"cannot read {file}: {e.strerror or e}")], color)
+            data = read_file(file)
+        except ReadError as e:
+            show([diag("E112", str(e))], color)
             raise SystemExit(2)
         kind = kind or sniff(file, data)
     if kind == "vml":
@@ -59,16 +58,7 @@ def command(file, out, bitmap_dir, no_bitmaps, input_format, color):
             headers[k] = [f"VML node {origin.node} \"{origin.name}\" (lines {origin.line}-{origin.end_line})"]
             headers[k] += [f"{d.span.line}: {d.code} {d.message}" for d in mine if d.level >= Severity.WARNING]
     else:
-        if data is not None and file == "-":   # already read from stdin: hand it over
-            import tempfile
-            with tempfile.NamedTemporaryFile(suffix="." + kind, delete=False) as t:
-                t.write(data)
-            try:
-                inp = read_input(t.name, kind)
-            finally:
-                os.unlink(t.name)
-        else:
-            inp = read_input(file, kind)
+        inp = read_input(file, kind, data)     # data: already read (from stdin, say), or None
         materials, diags = list(inp.materials), list(inp.diagnostics)
         for k, m in enumerate(materials):
             headers[k] = []

@@ -1,49 +1,54 @@
 """Files and imports: source text -> modules -> materials.
 
-``import "x.mat"`` looks beside the importing file first, then in the stdlib
-(``stdlib_materials/``, or the directories in $MATC_PATH).  An imported file
-contributes its functions (and, transitively, those it imports); its materials
-are not compiled into the importer's output.  Each file is read once, so
-import cycles are harmless.
+``import "x.mat"`` looks beside the importing file first, then in the
+directories of $MATC_PATH, then in the stdlib (``stdlib_materials/``).  An
+imported file contributes its functions (and, transitively, those it
+imports); its materials are not compiled into the importer's output.  Each
+file is read once, so import cycles are harmless.
+
+Only regular ``.mat`` files are imported, and only from inside the project
+tree (the directory of the file named on the command line, or the current
+directory for standard input), a $MATC_PATH directory or the stdlib: the
+real path, symlinks followed, must lie inside one of them.  Anything else is
+refused (E103) before it is opened, so an import cannot read
+/proc/self/environ or /etc/shadow into a diagnostic.
 """
 from __future__ import annotations
 
 import os
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
-from .. import ir
 from ..diagnostics import Diagnostic, Note, dedupe, diag
+from ..display import display, display_path, unsafe
+from ..inputs import ReadError, decode_text, read_file
+from ..limits import MAX_IMPORT_NAME_CHARS, MAX_TEXT_BYTES
+from ..report import remember_source
 from . import ast as A
 from .builtins import BUILTINS
 from .lower import MaterialLowering, ModuleScope
 from .parser import parse
 
 
-def stdlib_dirs() -> list[Path]:
-    dirs = [Path(p) for p in os.environ.get("MATC_PATH", "").split(os.pathsep) if p]
+def import_path_dirs() -> list[Path]:
+    """The directories of $MATC_PATH, in order."""
+    return [Path(p) for p in os.environ.get("MATC_PATH", "").split(os.pathsep) if p]
+
+
+def bundled_stdlib() -> Optional[Path]:
     here = Path(__file__).resolve().parent.parent
     for d in (here.parent / "stdlib_materials", here / "data" / "stdlib_materials"):
         if d.is_dir():
-            dirs.append(d)
-            break
-    return dirs
+            return d
+    return None
 
 
-def read_source(path: str) -> tuple[Optional[str], list[Diagnostic]]:
-    """Read a file as UTF-8 text; a failure is a diagnostic, not an exception."""
-    try:
-        data = Path(path).read_bytes()
-    except OSError as e:
-        return None, [diag("E112", f"cannot read {path}: {e.strerror or e}", None)]
-    try:
-        return data.decode("utf-8"), []
-    except UnicodeDecodeError as e:
-        line = data[:e.start].count(b"\n") + 1
-        col = e.start - (data.rfind(b"\n", 0, e.start) + 1) + 1
-        return None, [diag("E112", f"{path} is not UTF-8 text (byte 0x{data[e.start]:02x})",
-                           ir.Span(path, line, col, line, col + 1))]
+def stdlib_dirs() -> list[Path]:
+    """Where an import is looked for after the importing file's directory."""
+    std = bundled_stdlib()
+    return import_path_dirs() + ([std] if std else [])
 
 
 @dataclass
@@ -54,6 +59,44 @@ class Loaded:
     diagnostics: list = field(default_factory=list)
 
 
+class _Imports:
+    """The import graph read from one top-level file: which files each file
+    imports (by real path) and where an import may be read from."""
+
+    def __init__(self, top: str):
+        base = Path.cwd() if top in ("<stdin>", "-") else Path(top).parent
+        self.roots = [r for r in (_real(d) for d in [base] + stdlib_dirs()) if r is not None]
+        self.edges: dict[str, list[str]] = {}
+        self.visited: set[str] = set()
+
+    def allowed(self, real: str) -> bool:
+        return any(_inside(real, root) for root in self.roots)
+
+    def closure(self, key: str) -> set[str]:
+        """``key`` and every file it imports, directly or not."""
+        seen, todo = set(), [key]
+        while todo:
+            k = todo.pop()
+            if k not in seen:
+                seen.add(k)
+                todo += self.edges.get(k, [])
+        return seen
+
+
+def _real(p: Path) -> Optional[str]:
+    try:
+        return os.path.realpath(p)
+    except (OSError, ValueError):
+        return None
+
+
+def _inside(real: str, root: str) -> bool:
+    try:
+        return os.path.commonpath([real, root]) == root
+    except ValueError:              # different drives
+        return False
+
+
 def load_source(text: str, path: str) -> Loaded:
     """Parse and lower one file (and read what it imports)."""
     diags: list[Diagnostic] = []
@@ -62,7 +105,11 @@ def load_source(text: str, path: str) -> Loaded:
     if module is None:
         return Loaded(None, [], diags)
     scope = ModuleScope()
-    imports = _collect_imports(module, path, scope, diags, {_key(path)})
+    graph = _Imports(path)
+    top = _real(Path(path)) if path not in ("<stdin>", "-") else None
+    top = top or path
+    graph.visited.add(top)
+    imports = _collect_imports(module, path, top, scope, diags, graph)
     _define_fns(module, scope, diags, origin="")
     materials = []
     seen: dict[str, A.MaterialDecl] = {}
@@ -77,62 +124,95 @@ def load_source(text: str, path: str) -> Loaded:
         m = MaterialLowering(item, scope, diags).run()
         if m is not None:
             materials.append(m)
-    for imp in imports:
-        if imp.path not in scope.used_imports and _fns_of(imp):
-            diags.append(diag("W408", f"nothing from \"{imp.path}\" is used", imp.span))
+    # An import is used when a function used here comes from it or from
+    # anything it imports: removing it would break this file.
+    for item, key in imports:
+        if key != top and not graph.closure(key) & scope.used_imports:
+            diags.append(diag("W408", f"nothing from \"{display(item.path)}\" is used", item.span))
     return Loaded(module, materials, dedupe(diags))
 
 
-def _fns_of(imp) -> bool:
-    return bool(getattr(imp, "_has_fns", True))
-
-
-def _key(path: str) -> str:
-    try:
-        return str(Path(path).resolve())
-    except OSError:
-        return path
-
-
-def _collect_imports(module, path, scope, diags, visited) -> list:
+def _collect_imports(module, path, key, scope, diags, graph: _Imports) -> list:
+    """Read what ``module`` (the file ``path``, real path ``key``) imports,
+    depth first, defining their functions in ``scope``; returns (import,
+    real path) for each import that was found."""
     found = []
+    edges = graph.edges.setdefault(key, [])
     for item in module.items:
         if not isinstance(item, A.ImportDecl):
             continue
-        target = _resolve_import(item.path, path)
+        target, problem = _resolve_import(item.path, path, graph)
         if target is None:
-            where = ", ".join(str(d) for d in stdlib_dirs()) or "no stdlib directory"
-            diags.append(diag("E103", f"cannot find \"{item.path}\" beside {path} or in the stdlib ({where})",
-                              item.span))
+            diags.append(diag("E103", problem, item.span))
             continue
-        found.append(item)
-        key = _key(str(target))
-        if key in visited:
-            item._has_fns = False
+        sub_key = _real(target) or str(target)
+        found.append((item, sub_key))
+        edges.append(sub_key)
+        if sub_key in graph.visited:
             continue
-        visited.add(key)
-        text, errs = read_source(str(target))
+        graph.visited.add(sub_key)
+        # The checked real path is what is read, not the name a symlink could
+        # be swapped under meanwhile.
+        text, errs = _read_import(sub_key, str(target))
         diags += [d if d.span else diag(d.code, d.message, item.span) for d in errs]
         if text is None:
             continue
+        remember_source(str(target), text)
         sub, syntax = parse(text, str(target))
         diags += syntax
         if sub is None:
             continue
-        _collect_imports(sub, str(target), scope, diags, visited)
-        before = len(scope.fns)
-        _define_fns(sub, scope, diags, origin=item.path)
-        item._has_fns = len(scope.fns) > before
+        _collect_imports(sub, str(target), sub_key, scope, diags, graph)
+        _define_fns(sub, scope, diags, origin=sub_key)
     return found
 
 
-def _resolve_import(name: str, importer: str) -> Optional[Path]:
-    base = Path(importer).parent if importer not in ("<stdin>", "-") else Path.cwd()
-    for d in [base] + stdlib_dirs():
-        p = d / name
-        if p.is_file():
-            return p
+def _read_import(real: str, name: str) -> tuple[Optional[str], list[Diagnostic]]:
+    try:
+        data = read_file(real, MAX_TEXT_BYTES)
+    except ReadError as e:
+        return None, [diag("E112", str(e))]
+    return decode_text(data, name)
+
+
+def _bad_name(name: str) -> Optional[str]:
+    """Why ``name`` cannot be imported whatever the files are, or None."""
+    if len(name) > MAX_IMPORT_NAME_CHARS:
+        return f"an import name is at most {MAX_IMPORT_NAME_CHARS} characters (this one has {len(name)})"
+    if "\0" in name or any(unsafe(ch) for ch in name):
+        return f"import name \"{display(name)}\" holds a control character; it cannot name a file"
+    if not name.endswith(".mat"):
+        return f"cannot import \"{display(name)}\": only .mat files can be imported"
     return None
+
+
+def _resolve_import(name: str, importer: str, graph: _Imports) -> tuple[Optional[Path], str]:
+    """The file ``import "name"`` in ``importer`` reads, or None and why not.
+
+    The first candidate that exists decides: beside the importer, then each
+    $MATC_PATH directory, then the stdlib.  It must be a regular file whose
+    real path lies inside one of ``graph.roots``; nothing is opened here."""
+    bad = _bad_name(name)
+    if bad:
+        return None, bad
+    base = Path.cwd() if importer in ("<stdin>", "-") else Path(importer).parent
+    dirs = [base] + stdlib_dirs()
+    for d in dirs:
+        p = d / name
+        try:
+            st = os.stat(p)
+        except (OSError, ValueError):
+            continue
+        real = _real(p)
+        if real is None or not graph.allowed(real):
+            return None, (f"refusing to import \"{display(name)}\": {display_path(real or p)} is outside "
+                          f"the project ({display_path(graph.roots[0]) if graph.roots else '.'}), "
+                          "MATC_PATH and the stdlib; add its directory to MATC_PATH to allow it")
+        if not stat.S_ISREG(st.st_mode):
+            return None, f"cannot import \"{display(name)}\": {display_path(p)} is not a regular file"
+        return p, ""
+    where = ", ".join(display_path(d) for d in stdlib_dirs()) or "no stdlib directory"
+    return None, f"cannot find \"{display(name)}\" beside {display_path(importer)} or in the stdlib ({where})"
 
 
 def _define_fns(module, scope: ModuleScope, diags, origin: str):
