@@ -62,9 +62,11 @@ def read_file(path: str, limit: int = MAX_DATA_BYTES) -> bytes:
     except (OSError, ValueError) as e:     # ValueError: a NUL in the name
         raise ReadError(f"cannot read {shown}: {getattr(e, 'strerror', None) or e}") from None
     try:
-        mode = os.fstat(fd).st_mode
-        if not stat.S_ISREG(mode):
-            raise ReadError(f"cannot read {shown}: it is {_kind_of(mode)}, not a regular file")
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise ReadError(f"cannot read {shown}: it is {_kind_of(st.st_mode)}, not a regular file")
+        if st.st_size > limit:        # no need to read it to know
+            raise ReadError(_too_large(shown, limit))
         return _read_bounded(lambda n: os.read(fd, n), limit, shown)
     except OSError as e:
         raise ReadError(f"cannot read {shown}: {e.strerror or e}") from None
@@ -91,8 +93,12 @@ def _read_bounded(read, limit: int, shown: str) -> bytes:
         chunks.append(chunk)
         total += len(chunk)
     if total > limit:
-        raise ReadError(f"cannot read {shown}: it is larger than {_mib(limit)}, the most matc reads")
+        raise ReadError(_too_large(shown, limit))
     return b"".join(chunks)
+
+
+def _too_large(shown: str, limit: int) -> str:
+    return f"cannot read {shown}: it is larger than {_mib(limit)}, the most matc reads"
 
 
 def read_text(path: str, limit: int = MAX_TEXT_BYTES) -> tuple[Optional[str], list[Diagnostic]]:
@@ -158,8 +164,7 @@ def read_input(path: str, kind: Optional[str] = None, data: Optional[bytes] = No
             return Input(name, kind or "mat", [], [diag("E112", str(e))])
     kind = kind or sniff(path, data)
     if len(data) > _limit(kind):
-        return Input(name, kind, [], [diag("E112", f"cannot read {display_path(name)}: it is larger than "
-                                                   f"{_mib(_limit(kind))}, the most matc reads as text")])
+        return Input(name, kind, [], [diag("E112", _too_large(display_path(name), _limit(kind)))])
     if kind == "bytes":
         from .backends.wire_decode import decode_stream
         res = decode_stream(data, source=name)

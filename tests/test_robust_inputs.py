@@ -1,0 +1,374 @@
+"""Hostile inputs: file kinds, sizes, empty files, and imports that try to read
+outside the project.  Every case ends in a diagnostic (E112, E103) and a clean
+exit status, never a hang, a traceback or a file read that should not be."""
+from __future__ import annotations
+
+import os
+import socket
+import stat
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from matc import inputs, limits
+from matc.compiler import lint_paths
+from matc.inputs import ReadError, read_file
+
+ROOT = Path(__file__).resolve().parent.parent
+COMMANDS = ["lint", "compile", "fmt", "import"]
+
+
+def matc(*args, cwd=None, env_extra=None, input=b"", timeout=60):
+    """Run matc; ``timeout`` only catches a hang (a FIFO read blocks forever)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("MATC_DEBUG", "MATC_PATH")}
+    env["PYTHONPATH"] = str(ROOT)
+    env.update(env_extra or {})
+    argv = [sys.executable, "-m", "matc", *(os.fsencode(a) if isinstance(a, (str, Path)) else a for a in args)]
+    r = subprocess.run(argv, input=input, capture_output=True, cwd=cwd or ROOT, env=env, timeout=timeout)
+    for stream in (r.stdout, r.stderr):
+        assert b"Traceback" not in stream and b"internal error" not in stream, r.stderr.decode(errors="replace")
+    return r
+
+
+def one_line_e112(r) -> str:
+    out = r.stdout.decode(errors="replace") + r.stderr.decode(errors="replace")
+    lines = [l for l in out.splitlines() if "[E112]" in l]
+    assert len(lines) == 1, out
+    return lines[0]
+
+
+# --------------------------------------------------------------------------- file kinds
+
+def _fifo(tmp_path) -> Path:
+    if not hasattr(os, "mkfifo"):
+        pytest.skip("no FIFOs here")
+    p = tmp_path / "pipe.mat"
+    os.mkfifo(p)
+    return p
+
+
+@pytest.mark.parametrize("cmd", COMMANDS)
+def test_a_fifo_without_a_writer_is_refused_not_waited_for(tmp_path, cmd):
+    r = matc(cmd, _fifo(tmp_path))
+    assert r.returncode == 2
+    assert "FIFO" in one_line_e112(r)
+
+
+@pytest.mark.parametrize("cmd", COMMANDS)
+def test_a_directory_is_refused(tmp_path, cmd):
+    r = matc(cmd, tmp_path)
+    assert r.returncode == 2
+    assert "a directory" in one_line_e112(r)
+
+
+@pytest.mark.parametrize("cmd", COMMANDS)
+def test_dev_zero_is_refused(cmd):
+    if not os.path.exists("/dev/zero"):
+        pytest.skip("no /dev/zero")
+    r = matc(cmd, "/dev/zero")
+    assert r.returncode == 2
+    assert "character device" in one_line_e112(r)
+
+
+def test_a_scratch_character_device_is_refused_without_being_opened(tmp_path):
+    node = tmp_path / "null.mat"
+    try:
+        os.mknod(node, stat.S_IFCHR | 0o600, os.makedev(1, 3))   # /dev/null's numbers
+    except (AttributeError, PermissionError, OSError):
+        pytest.skip("cannot make device nodes here")
+    for cmd in COMMANDS:
+        r = matc(cmd, node)
+        assert r.returncode == 2 and "character device" in one_line_e112(r)
+    assert stat.S_ISCHR(node.lstat().st_mode)      # still the node it was
+
+
+def test_a_socket_is_refused(tmp_path):
+    if not hasattr(socket, "AF_UNIX"):
+        pytest.skip("no Unix sockets")
+    path = tmp_path / "s.mat"
+    s = socket.socket(socket.AF_UNIX)
+    try:
+        s.bind(str(path))
+    except OSError:
+        pytest.skip("cannot bind a Unix socket here")
+    try:
+        r = matc("lint", path)
+        assert r.returncode == 2 and "socket" in one_line_e112(r)
+    finally:
+        s.close()
+
+
+def test_a_symlink_to_a_fifo_is_refused(tmp_path):
+    link = tmp_path / "link.mat"
+    link.symlink_to(_fifo(tmp_path))
+    r = matc("lint", link)
+    assert r.returncode == 2 and "FIFO" in one_line_e112(r)
+
+
+def test_standard_input_may_be_a_pipe():
+    r = matc("lint", "-", input=b"material m { output color(front: 1) }\n")
+    assert r.returncode == 0, r.stderr.decode()
+
+
+def test_scene_and_bitmap_files_must_be_regular(tmp_path):
+    fifo = _fifo(tmp_path)
+    src = tmp_path / "a.mat"
+    src.write_text("material m { output color(front: 1) }\n")
+    r = matc("lint", "--scene", fifo, src)
+    assert r.returncode == 2 and b"[E702]" in r.stdout and b"FIFO" in r.stdout
+    from matc.diagnostics import MatcError
+    from matc.evaluate import load_image
+    with pytest.raises(MatcError) as e:
+        load_image(str(fifo))
+    assert "not a regular file" in str(e.value)
+
+
+# --------------------------------------------------------------------------- sizes
+
+def test_reading_stops_one_byte_past_the_limit():
+    """A source with no end (a /proc file reports size 0, a file may grow)
+    is read only up to limit + 1 bytes."""
+    asked = []
+
+    def endless(n):
+        asked.append(n)
+        return b"x" * n
+    with pytest.raises(ReadError, match="larger than"):
+        inputs._read_bounded(endless, 5 << 20, "endless")
+    assert sum(asked) == (5 << 20) + 1
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="no /proc")
+def test_proc_files_are_read_bounded():
+    assert os.stat("/proc/self/status").st_size == 0
+    with pytest.raises(ReadError, match="larger than"):
+        read_file("/proc/self/status", 16)
+    assert b"Name:" in read_file("/proc/self/status")
+
+
+def test_a_source_past_the_text_limit_is_refused(tmp_path):
+    big = tmp_path / "big.mat"
+    with open(big, "wb") as f:              # sparse: no disk used
+        f.truncate(limits.MAX_TEXT_BYTES + 1)
+    r = matc("lint", big)
+    assert r.returncode == 2
+    assert f"larger than {limits.MAX_TEXT_BYTES >> 20} MiB" in one_line_e112(r)
+
+
+def test_at_the_text_limit_is_read(tmp_path, monkeypatch):
+    monkeypatch.setattr(inputs, "MAX_TEXT_BYTES", 64)
+    p = tmp_path / "a.mat"
+    p.write_bytes(b"material m { output color(front: 1) }\n".ljust(64, b" "))
+    assert lint_paths([str(p)]) == []
+    p.write_bytes(p.read_bytes() + b" ")
+    (d,) = lint_paths([str(p)])
+    assert d.code == "E112" and "larger than" in d.message and d.span is None
+
+
+def test_data_past_the_data_limit_is_refused(tmp_path, monkeypatch):
+    monkeypatch.setattr(inputs, "MAX_DATA_BYTES", 1000)
+    p = tmp_path / "a.bin"
+    p.write_bytes(b"\0" * 1001)
+    (d,) = lint_paths([str(p)])
+    assert d.code == "E112" and "larger than" in d.message
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="POSIX resource limits")
+def test_a_huge_file_needs_no_memory(tmp_path):
+    """A 64 GiB (sparse) input under a 1 GiB address-space limit: refused, not read."""
+    huge = tmp_path / "huge.bin"
+    with open(huge, "wb") as f:
+        f.truncate(64 << 30)
+    code = ("import resource, sys; resource.setrlimit(resource.RLIMIT_AS, (1 << 30, 1 << 30)); "
+            "from matc.cli import main; sys.argv = ['matc', 'lint', sys.argv[1]]; main()")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    r = subprocess.run([sys.executable, "-c", code, str(huge)], capture_output=True, env=env, timeout=60)
+    assert r.returncode == 2 and b"larger than" in r.stdout and b"MemoryError" not in r.stdout + r.stderr
+
+
+@pytest.mark.parametrize("ext, rc, code", [("mat", 0, None), ("json", 1, "E503"), ("bin", 0, None),
+                                           ("vml", 1, "E600")])
+def test_empty_files(tmp_path, ext, rc, code):
+    p = tmp_path / f"empty.{ext}"
+    p.write_bytes(b"")
+    for cmd in ("lint", "compile"):
+        r = matc(cmd, p)
+        assert r.returncode == rc, r.stderr.decode()
+        if code:
+            out = r.stderr + r.stdout
+            assert f"empty.{ext}:1:1: error:".encode() in out and f"[{code}]".encode() in out
+
+
+def test_empty_standard_input():
+    assert matc("lint", "-", input=b"").returncode == 0
+    assert matc("fmt", "-", input=b"").returncode == 0
+
+
+# --------------------------------------------------------------------------- imports
+
+SECRET = "hunter2_do_not_print"
+
+
+@pytest.fixture
+def project(tmp_path):
+    """tmp/proj/a.mat (the input) and tmp/outside/secret.mat (not the project's)."""
+    proj, outside = tmp_path / "proj", tmp_path / "outside"
+    proj.mkdir()
+    outside.mkdir()
+    (outside / "secret.mat").write_text(f"fn leak() = 1\n# {SECRET}\nmaterial {SECRET} {{ }}\n")
+    return proj, outside
+
+
+def _lint_import(proj, name, env_extra=None, use="leak()"):
+    src = proj / "a.mat"
+    src.write_text(f'import "{name}"\nmaterial m {{ output color(front: {use}) }}\n')
+    outs = [matc("lint", "-f", fmt, src, env_extra=env_extra) for fmt in ("text", "json", "sarif", "github")]
+    for r in outs:
+        assert SECRET.encode() not in r.stdout + r.stderr
+    return outs[0].stdout.decode() + outs[0].stderr.decode()
+
+
+def test_proc_self_environ_is_never_read(project):
+    proj, _ = project
+    out = _lint_import(proj, "/proc/self/environ", env_extra={"MATC_TEST_SECRET": SECRET})
+    assert "a.mat:1:8: error:" in out and "[E103]" in out and "only .mat files" in out
+
+
+@pytest.mark.parametrize("name", ["../outside/secret.mat", "../proj/../outside/secret.mat"])
+def test_dotdot_out_of_the_project_is_refused(project, name):
+    proj, _ = project
+    out = _lint_import(proj, name)
+    assert "[E103]" in out and "outside the project" in out and "MATC_PATH" in out
+
+
+def test_an_absolute_path_out_of_the_project_is_refused(project):
+    proj, outside = project
+    out = _lint_import(proj, str(outside / "secret.mat"))
+    assert "[E103]" in out and "outside the project" in out
+
+
+def test_an_absolute_path_inside_the_project_is_read(project):
+    proj, _ = project
+    (proj / "lib.mat").write_text("fn leak() = 1\n")
+    out = _lint_import(proj, str(proj / "lib.mat"))
+    assert "error" not in out
+
+
+def test_a_symlink_out_of_the_project_is_refused_and_not_opened(project, tmp_path):
+    proj, outside = project
+    (proj / "link.mat").symlink_to(outside / "secret.mat")
+    out = _lint_import(proj, "link.mat")
+    assert "[E103]" in out and "outside the project" in out
+    # A link to a FIFO outside would hang if it were opened.
+    os.mkfifo(outside / "pipe.mat")
+    (proj / "pipe.mat").symlink_to(outside / "pipe.mat")
+    assert "outside the project" in _lint_import(proj, "pipe.mat")
+    if os.path.exists("/etc/shadow"):
+        (proj / "shadow.mat").symlink_to("/etc/shadow")
+        assert "outside the project" in _lint_import(proj, "shadow.mat")
+
+
+def test_matc_path_allows_a_directory_outside_the_project(project):
+    proj, outside = project
+    env = {"MATC_PATH": str(outside)}
+    for name in ("secret.mat", "../outside/secret.mat"):
+        src = proj / "a.mat"
+        src.write_text(f'import "{name}"\nmaterial m {{ output color(front: leak()) }}\n')
+        r = matc("lint", src, env_extra=env)
+        assert r.returncode == 0 and r.stdout == b"", r.stdout.decode()
+
+
+def test_an_import_in_matc_path_cannot_leave_it(project, tmp_path):
+    proj, outside = project
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    (lib / "l.mat").write_text('import "../outside/secret.mat"\nfn f() = leak()\n')
+    out = _lint_import(proj, "l.mat", env_extra={"MATC_PATH": str(lib)}, use="f()")
+    assert "l.mat:1:8: error:" in out and "outside the project" in out
+
+
+def test_the_stdlib_is_still_imported_from_anywhere(tmp_path):
+    src = tmp_path / "a.mat"
+    src.write_text('import "common.mat"\nmaterial m { output color(front: 1) }\n')
+    r = matc("lint", src)
+    assert b"E103" not in r.stdout and r.returncode == 0
+
+
+@pytest.mark.parametrize("name, why", [
+    ("x" * 300 + ".mat", "at most 255 characters"),
+    ("a\x01b.mat", "control character"),
+    ("a\x1b[2Jb.mat", "control character"),
+    ("notes.txt", "only .mat files"),
+    ("", "only .mat files"),
+])
+def test_bad_import_names_get_a_diagnostic_at_the_import(tmp_path, name, why):
+    src = tmp_path / "a.mat"
+    src.write_text(f'\nimport "{name}"\nmaterial m {{ output color(front: 1) }}\n')
+    (d,) = [d for d in lint_paths([str(src)]) if d.code == "E103"]
+    assert why in d.message and (d.span.line, d.span.col) == (2, 8)
+    assert "\x1b" not in d.message and "\x01" not in d.message
+
+
+def test_an_import_that_is_not_a_regular_file(tmp_path):
+    (tmp_path / "dir.mat").mkdir()
+    os.mkfifo(tmp_path / "fifo.mat")
+    for name in ("dir.mat", "fifo.mat"):
+        src = tmp_path / "a.mat"
+        src.write_text(f'import "{name}"\nmaterial m {{ output color(front: 1) }}\n')
+        (d,) = [d for d in lint_paths([str(src)]) if d.code == "E103"]
+        assert "not a regular file" in d.message and d.span.line == 1
+
+
+def test_stdin_imports_from_the_current_directory(tmp_path):
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    (cwd / "h.mat").write_text("fn h() = 1\n")
+    (tmp_path / "up.mat").write_text("fn h() = 1\n")
+    r = matc("lint", "-", cwd=cwd, input=b'import "h.mat"\nmaterial m { output color(front: h()) }\n')
+    assert r.returncode == 0 and r.stdout == b"", r.stdout.decode()
+    r = matc("lint", "-", cwd=cwd, input=b'import "../up.mat"\nmaterial m { output color(front: h()) }\n')
+    assert b"outside the project" in r.stdout
+
+
+def test_an_imported_file_with_an_error_shows_its_own_line(tmp_path):
+    (tmp_path / "h.mat").write_text("fn h() = (1 + ) * 2\n")
+    src = tmp_path / "a.mat"
+    src.write_text('import "h.mat"\nmaterial m { output color(front: 1) }\n')
+    out = matc("lint", src).stdout.decode()
+    assert "h.mat:1:15: error:" in out and "    fn h() = (1 + ) * 2\n" in out
+
+
+# --------------------------------------------------------------------------- W408
+
+def _w408(tmp_path, files: dict, main: str) -> list[str]:
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    src = tmp_path / "main.mat"
+    src.write_text(main)
+    return [d.message for d in lint_paths([str(src)]) if d.code == "W408"]
+
+
+def test_an_import_whose_import_provides_a_used_function_is_used(tmp_path):
+    files = {"f0.mat": 'import "f1.mat"\n', "f1.mat": "fn g(x) = x * 2\n"}
+    assert _w408(tmp_path, files, 'import "f0.mat"\nmaterial m { output color(front: g(1)) }\n') == []
+
+
+def test_an_import_that_only_imports_unused_things_is_unused(tmp_path):
+    files = {"f0.mat": 'import "f1.mat"\n', "f1.mat": "fn g(x) = x * 2\n"}
+    assert _w408(tmp_path, files, 'import "f0.mat"\nmaterial m { output color(front: 1) }\n') == \
+        ['nothing from "f0.mat" is used']
+
+
+def test_w408_sees_through_chains_and_shared_imports(tmp_path):
+    files = {"a.mat": 'import "b.mat"\n', "b.mat": 'import "c.mat"\n', "c.mat": "fn g(x) = x\n",
+             "d.mat": 'import "e.mat"\n', "e.mat": "fn h(x) = x\n", "noop.mat": "material n { }\n"}
+    main = 'import "a.mat"\nimport "d.mat"\nimport "noop.mat"\nmaterial m { output color(front: g(1)) }\n'
+    assert sorted(_w408(tmp_path, files, main)) == ['nothing from "d.mat" is used',
+                                                     'nothing from "noop.mat" is used']
+
+
+def test_a_function_used_only_through_another_function_counts(tmp_path):
+    files = {"a.mat": 'import "b.mat"\nfn f(x) = g(x)\n', "b.mat": "fn g(x) = x\n"}
+    assert _w408(tmp_path, files, 'import "a.mat"\nmaterial m { output color(front: f(1)) }\n') == []
