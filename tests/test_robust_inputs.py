@@ -262,6 +262,8 @@ def test_a_symlink_out_of_the_project_is_refused_and_not_opened(project, tmp_pat
     out = _lint_import(proj, "link.mat")
     assert "[E103]" in out and "outside the project" in out
     # A link to a FIFO outside would hang if it were opened.
+    if not hasattr(os, "mkfifo"):
+        return
     os.mkfifo(outside / "pipe.mat")
     (proj / "pipe.mat").symlink_to(outside / "pipe.mat")
     assert "outside the project" in _lint_import(proj, "pipe.mat")
@@ -313,7 +315,7 @@ def test_bad_import_names_get_a_diagnostic_at_the_import(tmp_path, name, why):
 
 def test_an_import_that_is_not_a_regular_file(tmp_path):
     (tmp_path / "dir.mat").mkdir()
-    os.mkfifo(tmp_path / "fifo.mat")
+    _fifo(tmp_path).rename(tmp_path / "fifo.mat")
     for name in ("dir.mat", "fifo.mat"):
         src = tmp_path / "a.mat"
         src.write_text(f'import "{name}"\nmaterial m {{ output color(front: 1) }}\n')

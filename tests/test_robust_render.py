@@ -1,0 +1,286 @@
+"""Rendering diagnostics safely and boundedly: no file is read to draw a
+caret, excerpts are windows of a bounded size, every format escapes control
+characters, and no input can make an unbounded report."""
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+import unicodedata
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from matc import ir, limits, report
+from matc.diagnostics import Note, diag
+from matc.report import FORMATS, format_github, format_text, remember_source
+
+ROOT = Path(__file__).resolve().parent.parent
+FORMAT_NAMES = list(FORMATS)
+
+
+def matc(*args, cwd=None, timeout=120):
+    env = {k: v for k, v in os.environ.items() if k not in ("MATC_DEBUG", "MATC_PATH")}
+    env["PYTHONPATH"] = str(ROOT)
+    argv = [sys.executable, "-m", "matc", *(os.fsencode(a) if isinstance(a, (str, Path)) else a for a in args)]
+    r = subprocess.run(argv, capture_output=True, cwd=cwd or ROOT, env=env, timeout=timeout)
+    for stream in (r.stdout, r.stderr):
+        assert b"Traceback" not in stream and b"internal error" not in stream, r.stderr.decode(errors="replace")
+    return r
+
+
+def unsafe_chars(text: str, allow: str = "\n") -> set:
+    """Characters a terminal or log viewer may act on: controls, bidi and
+    other format characters, surrogates, line and paragraph separators."""
+    return {ch for ch in text if ch not in allow and unicodedata.category(ch) in ("Cc", "Cf", "Cs", "Zl", "Zp")}
+
+
+def assert_safe(fmt: str, out: str):
+    assert not unsafe_chars(out, "\n\t" if fmt == "text" else "\n"), (fmt, out[:500])
+    if fmt in ("json", "sarif"):
+        json.loads(out)
+
+
+# --------------------------------------------------------------------------- no file is read
+
+def test_a_caret_is_never_drawn_from_a_file_on_disk(tmp_path):
+    secret = tmp_path / "secret.txt"
+    secret.write_text("TOKEN=hunter2\n")
+    out = format_text([diag("E103", "x", ir.Span(str(secret), 1, 1, 1, 5))])
+    assert "hunter2" not in out and out.count("\n") == 1
+
+
+def test_protocol_bytes_show_no_source_line(tmp_path):
+    p = tmp_path / "outs.bin"
+    p.write_bytes(_unlinked_outputs(3))
+    out = matc("lint", p).stdout.decode()
+    assert "[W406]" in out and not [l for l in out.splitlines() if l.startswith("    ")]
+
+
+# --------------------------------------------------------------------------- excerpts
+
+def _caret_column(lines: list[str]) -> int:
+    """The index, in the excerpt line, of the character above the caret."""
+    return lines[1].index("^")
+
+
+def test_a_long_line_shows_a_window_around_the_span():
+    line = "a" * 5000 + "TARGET" + "b" * 5000
+    remember_source("long.mat", line + "\n")
+    text = format_text([diag("E104", "m", ir.Span("long.mat", 1, 5001, 1, 5007))])
+    _, excerpt, caret = text.splitlines()
+    assert excerpt.startswith("    …") and excerpt.endswith("…")
+    assert len(excerpt) - 4 <= limits.MAX_EXCERPT_CHARS
+    at = _caret_column([excerpt, caret])
+    assert excerpt[at:at + 6] == "TARGET" and caret[at:] == "^~~~~~"
+
+
+@pytest.mark.parametrize("col", [1, 2, 50, 159, 160, 161, 1000, 1999, 2000, 2001])
+def test_the_caret_is_under_its_character_wherever_it_is(col):
+    line = "".join(chr(ord("A") + i % 26) for i in range(2000))
+    remember_source("cols.mat", line)
+    text = format_text([diag("E104", "m", ir.Span("cols.mat", 1, col, 1, col + 1))])
+    _, excerpt, caret = text.splitlines()
+    assert len(excerpt) - 4 <= limits.MAX_EXCERPT_CHARS
+    at = _caret_column([excerpt, caret])
+    if col <= len(line):
+        assert excerpt[at] == line[col - 1]
+    else:                                   # just past the end of the line
+        assert at == len(excerpt)
+
+
+def test_escaped_characters_keep_the_caret_aligned():
+    line = "x\x1b[2J\u202e = \x07 + nope"
+    remember_source("esc.mat", line)
+    col = line.index("nope") + 1
+    _, excerpt, caret = format_text([diag("E104", "m", ir.Span("esc.mat", 1, col, 1, col + 4))]).splitlines()
+    assert "\x1b" not in excerpt and "\\x1b" in excerpt and "\\u202e" in excerpt
+    at = _caret_column([excerpt, caret])
+    assert excerpt[at:at + 4] == "nope" and caret.endswith("^~~~")
+
+
+def test_a_line_of_escapes_is_still_bounded():
+    remember_source("ctl.mat", "\x01" * 10000 + "\U0001f600" * 10000)
+    for col in (1, 5000, 10001, 15000):
+        _, excerpt, _ = format_text([diag("E101", "m", ir.Span("ctl.mat", 1, col, 1, col + 1))]).splitlines()
+        assert len(excerpt) - 4 <= limits.MAX_EXCERPT_CHARS and not unsafe_chars(excerpt)
+
+
+def test_tabs_keep_the_caret_aligned():
+    remember_source("tab.mat", "\t\tx = nope")
+    _, excerpt, caret = format_text([diag("E104", "m", ir.Span("tab.mat", 1, 7, 1, 11))]).splitlines()
+    assert caret == "    \t\t    ^~~~"
+
+
+# --------------------------------------------------------------------------- every format escapes
+
+HOSTILE = ["\x1b]0;pwned\x07", "\x1b[2J", "\u202eevil", "a\nb", "\r", "\x7f\x85\x9b", "\udcff\udc80",
+           "100%", "x::error file=y::forged", "a,b:c", "\u2028", "\x00"]
+
+
+@pytest.mark.parametrize("fmt", FORMAT_NAMES)
+def test_hostile_text_in_every_field_is_escaped(fmt):
+    diags = []
+    for i, h in enumerate(HOSTILE):
+        f = f"dir{h}/file{h}.mat"
+        remember_source(f, f"line {h} here\n")
+        diags.append(diag("E104", f"message {h}", ir.Span(f, 1, 6, 1, 6 + len(h)),
+                          [Note(f"note {h}", ir.Span(f, 1, 1, 1, 2))]))
+    out = FORMATS[fmt](diags)
+    assert_safe(fmt, out)
+    out.encode("utf-8")                                   # no lone surrogate
+    if fmt == "github":
+        lines = out.splitlines()
+        assert len(lines) == len(diags) and all(l.startswith("::error file=") for l in lines)
+        # The properties end at the first "::"; the file name cannot end them early.
+        assert all(l.split("::", 2)[1].count("title=") == 1 for l in lines)
+
+
+@settings(max_examples=200, deadline=None)
+@given(message=st.text(), file=st.text(min_size=1), source=st.text(), col=st.integers(1, 300))
+def test_any_text_renders_safely_in_every_format(message, file, source, col):
+    remember_source(file, source)
+    d = diag("E104", message, ir.Span(file, 1, col, 1, col + 3), [Note(message, ir.Span(file, 1, 1, 1, 1))])
+    for fmt in FORMAT_NAMES:
+        out = FORMATS[fmt]([d])
+        assert_safe(fmt, out)
+        out.encode("utf-8")
+        if fmt == "github":
+            assert out.count("\n") == 1 and out.startswith("::error ")
+
+
+def test_messages_are_bounded():
+    out = format_text([diag("E104", "x" * 100_000)])
+    assert len(out) < limits.MAX_MESSAGE_CHARS + 100
+
+
+def test_notes_are_bounded():
+    notes = [Note(f"note {i}") for i in range(1000)]
+    out = format_text([diag("E105", "m", None, notes)])
+    assert out.count("note:") == limits.MAX_NOTES_SHOWN + 1 and "990 more notes" in out
+
+
+def test_control_characters_from_a_mat_file_never_appear_raw(tmp_path):
+    src = tmp_path / "evil.mat"
+    src.write_bytes(b'import "\x1b]0;title\x07.mat"\n'
+                    b"material m\x1b[31m { output color(1) }\n"
+                    b'material n { output color(front: geometry("\x1b[2J\xe2\x80\xae", "", "") + nope) }'
+                    b" # \x1b[5m\x07\xe2\x81\xa6 comment\n")
+    for fmt in FORMAT_NAMES:
+        r = matc("lint", "-f", fmt, src)
+        assert r.returncode == 1
+        out = r.stdout.decode("utf-8")
+        assert {"E101", "E103", "E104"} <= set(re.findall(r"E\d{3}", out))
+        assert_safe(fmt, out)
+        assert not unsafe_chars(r.stderr.decode("utf-8"))
+    text = matc("lint", src).stdout.decode()
+    assert "\\x1b[5m\\x07\\u2066 comment" in text             # the comment, in the excerpt, escaped
+
+
+# --------------------------------------------------------------------------- file names that are not UTF-8
+
+@pytest.fixture
+def latin1_file(tmp_path):
+    if sys.platform in ("win32", "darwin"):
+        pytest.skip("file names here are always Unicode")
+    name = os.fsencode(tmp_path) + b"/caf\xe9 \x1b[31m.mat"
+    with open(name, "wb") as f:
+        f.write(b"material m {\n    unused = view()\n    output color(front: 1)\n}\n")
+    return name
+
+
+@pytest.mark.parametrize("fmt", FORMAT_NAMES)
+def test_a_non_utf8_file_name_lints_in_every_format(latin1_file, fmt):
+    r = matc("lint", "-f", fmt, "--fail-on", "never", latin1_file)
+    assert r.returncode == 0, r.stderr
+    out = r.stdout.decode("utf-8")
+    assert_safe(fmt, out)
+    shown = "\n".join(_strings(json.loads(out))) if fmt in ("json", "sarif") else out
+    assert "W401" in shown and "caf\\xe9 \\x1b[31m.mat" in shown
+
+
+def _strings(doc):
+    if isinstance(doc, str):
+        yield doc
+    elif isinstance(doc, dict):
+        for v in doc.values():
+            yield from _strings(v)
+    elif isinstance(doc, list):
+        for v in doc:
+            yield from _strings(v)
+
+
+def test_a_non_utf8_file_name_compiles_to_glsl(latin1_file, tmp_path):
+    from glsl_support import glslang
+    out = tmp_path / "shader.frag"
+    r = matc("compile", "-t", "glsl", "--glsl-form", "fragment", "-o", out, latin1_file)
+    assert r.returncode == 0, r.stderr
+    source = out.read_bytes()
+    assert source.isascii()
+    header = [l for l in source.decode().splitlines() if l.startswith("// Generated by matc")]
+    assert header and "from caf\\xe9 \\x1b[31m.mat:" in header[0] and str(tmp_path) not in header[0]
+    rc, msg = glslang(source.decode(), "frag")
+    assert rc == 0, msg
+
+
+# --------------------------------------------------------------------------- bounded reports
+
+def _unlinked_outputs(n: int) -> bytes:
+    from matc.backends.wire import encode_material
+    return encode_material(ir.Material("m", {i: ir.Output(label=f"o{i}") for i in range(1, n + 1)}), 1,
+                           create_node=True)
+
+
+@pytest.mark.parametrize("fmt", FORMAT_NAMES)
+def test_250_unlinked_outputs_make_a_small_report(tmp_path, fmt):
+    p = tmp_path / "outs.bin"
+    p.write_bytes(_unlinked_outputs(250))
+    assert len(p.read_bytes()) < 4600
+    r = matc("lint", "-f", fmt, p)
+    assert len(r.stdout) < 100_000, len(r.stdout)
+    out = r.stdout.decode()
+    if fmt in ("text", "github"):
+        assert "200 more W406 diagnostics" in out
+    if fmt == "json":
+        doc = json.loads(out)
+        assert doc["counts"]["warning"] == 500 and len(doc["diagnostics"]) == 100
+        assert {(g["code"], g["count"]) for g in doc["not_shown"]} == {("W405", 200), ("W406", 200)}
+    if fmt == "sarif":
+        notes = json.loads(out)["runs"][0]["invocations"][0]["toolExecutionNotifications"]
+        assert len(notes) == 2
+
+
+@pytest.mark.parametrize("fmt", FORMAT_NAMES)
+def test_1000_duplicate_ids_on_one_line_make_a_small_report(tmp_path, fmt):
+    p = tmp_path / "dup.vml"
+    p.write_text('<?xml version="1.0"?><vml version="1.0"><node-material id="n3" name="m"><fragments>'
+                 '<fragment-output id="f0"><label>color</label><front>f1</front></fragment-output>'
+                 + '<fragment-view id="f1"/>' * 1000 + "</fragments></node-material></vml>")
+    assert 24_000 < p.stat().st_size < 27_000 and p.read_text().count("\n") == 0
+    r = matc("lint", "-f", fmt, p)
+    assert len(r.stdout) < 200_000, len(r.stdout)
+    assert (b"more W607 diagnostics" if fmt != "json" else b'"count": 949') in r.stdout
+
+
+def test_the_cap_is_per_code_and_file():
+    diags = [diag("W401", f"w{i}", ir.Span(f, i + 1, 1, i + 1, 2)) for f in ("a.mat", "b.mat") for i in range(60)]
+    diags += [diag("E104", "e", ir.Span("a.mat", 1, 1, 1, 2))]
+    out = format_text(diags)
+    assert out.count("[W401]") == 2 * limits.MAX_DIAGNOSTICS_PER_CODE + 2 and out.count("[E104]") == 1
+    assert "10 more W401 diagnostics in a.mat not shown" in out
+    assert "10 more W401 diagnostics in b.mat not shown" in out
+
+
+def test_github_notes_for_left_out_groups_are_one_line_each():
+    diags = [diag("W401", "w", ir.Span("a\n::error::x.mat", i + 1, 1, i + 1, 2)) for i in range(60)]
+    lines = format_github(diags).splitlines()
+    assert len(lines) == limits.MAX_DIAGNOSTICS_PER_CODE + 1 and lines[-1].startswith("::notice file=")
+
+
+def test_report_has_no_file_reading_code():
+    """report.py draws carets only from remembered sources."""
+    source = Path(report.__file__).read_text()
+    assert not re.search(r"\bopen\(|read_text|read_bytes", source)
