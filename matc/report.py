@@ -11,7 +11,7 @@ remembered (:func:`remember_source`); this module never reads a file."""
 from __future__ import annotations
 
 import json
-from array import array
+from bisect import bisect_left
 from pathlib import Path
 from typing import Iterable, Optional
 
@@ -22,25 +22,29 @@ from .ir import Span
 from .limits import MAX_DIAGNOSTICS_PER_CODE, MAX_EXCERPT_CHARS, MAX_MESSAGE_CHARS, MAX_NOTES_SHOWN
 
 _SOURCES: dict[str, str] = {}
-_LINE_STARTS: dict[str, array] = {}
+_LINE_INDEX: dict[str, list[int]] = {}
 
 
 def remember_source(path: str, text: str) -> None:
     """Keep the text of a file (or of stdin) so carets can be drawn under it.
     Only text sources are remembered: a binary stream has no lines to show."""
     _SOURCES[path] = text
-    _LINE_STARTS.pop(path, None)
+    _LINE_INDEX.pop(path, None)
 
 
-def _line_starts(path: str, text: str) -> array:
-    starts = _LINE_STARTS.get(path)
-    if starts is None:
-        starts, i = array("q", [0]), text.find("\n")
-        while i >= 0:
-            starts.append(i + 1)
-            i = text.find("\n", i + 1)
-        _LINE_STARTS[path] = starts
-    return starts
+_BLOCK = 1 << 16
+
+
+def _newline_index(path: str, text: str) -> list[int]:
+    """How many newlines come before each block of _BLOCK characters: a
+    16 MiB source needs 256 counts, made at C speed, not a list of lines."""
+    index = _LINE_INDEX.get(path)
+    if index is None:
+        index = [0]
+        for a in range(0, len(text), _BLOCK):
+            index.append(index[-1] + text.count("\n", a, a + _BLOCK))
+        _LINE_INDEX[path] = index
+    return index
 
 
 def _line_bounds(path: str, n: int) -> Optional[tuple[str, int, int]]:
@@ -49,11 +53,16 @@ def _line_bounds(path: str, n: int) -> Optional[tuple[str, int, int]]:
     text = _SOURCES.get(path)
     if text is None:
         return None
-    starts = _line_starts(path, text)
-    if not 0 < n <= len(starts):
+    index = _newline_index(path, text)
+    if not 0 < n <= index[-1] + 1:
         return None
-    start = starts[n - 1]
-    end = starts[n] - 1 if n < len(starts) else len(text)
+    before = n - 1                       # newlines before the line
+    k = max(bisect_left(index, before) - 1, 0)
+    start = k * _BLOCK
+    for _ in range(before - index[k]):   # at most one block's newlines
+        start = text.index("\n", start) + 1
+    end = text.find("\n", start)
+    end = len(text) if end < 0 else end
     if end > start and text[end - 1] == "\r":
         end -= 1
     return text, start, end

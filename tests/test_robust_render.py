@@ -284,3 +284,33 @@ def test_report_has_no_file_reading_code():
     """report.py draws carets only from remembered sources."""
     source = Path(report.__file__).read_text()
     assert not re.search(r"\bopen\(|read_text|read_bytes", source)
+
+
+@settings(max_examples=200, deadline=None)
+@given(text=st.text(alphabet="ab\r\n\x1b", max_size=300), block=st.sampled_from([1, 2, 3, 16]))
+def test_any_line_of_a_remembered_source_is_found(text, block):
+    import unittest.mock
+    with unittest.mock.patch.object(report, "_BLOCK", block):
+        remember_source("lines.mat", text)
+        lines = text.split("\n")
+        for n in range(len(lines) + 2):
+            got = report._line_bounds("lines.mat", n)
+            if 0 < n <= len(lines):
+                want = lines[n - 1][:-1] if lines[n - 1].endswith("\r") else lines[n - 1]
+                assert got is not None and text[got[1]:got[2]] == want
+            else:
+                assert got is None
+
+
+def test_a_caret_on_the_last_of_millions_of_lines_does_not_split_the_file():
+    """16 Mi lines: the old renderer split the whole text (and a list of
+    lines costs gigabytes); a block index finds the line at once."""
+    import threading
+    n = limits.MAX_TEXT_BYTES
+    remember_source("many.mat", "\n" * (n - 1) + "nope")
+    out = []
+    t = threading.Thread(target=lambda: out.append(format_text([diag("E104", "m", ir.Span("many.mat", n, 1, n, 5))])),
+                         daemon=True)
+    t.start()
+    t.join(60)                               # only catches a hang
+    assert out and out[0].splitlines()[1:] == ["    nope", "    ^~~~"]
