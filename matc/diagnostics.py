@@ -39,7 +39,8 @@ CODES: dict[str, Code] = {c.code: c for c in (
     Code("E100", "syntax-error", _E, "The source does not follow the language grammar."),
     Code("E101", "bad-character", _E, "A character that cannot start any token."),
     Code("E102", "bad-literal", _E, "A malformed number, color or string literal."),
-    Code("E103", "import-not-found", _E, "An imported file exists neither beside the importing file nor in the stdlib."),
+    Code("E103", "import-not-found", _E, "An imported file exists neither beside the importing file nor in the "
+         "stdlib, or is refused: not a .mat file, not a regular file, or outside the project and MATC_PATH."),
     Code("E104", "undefined-name", _E, "A name that no binding, parameter, function or enum value defines."),
     Code("E105", "duplicate-definition", _E, "A binding, material, function or parameter defined twice."),
     Code("E106", "unknown-function", _E, "A call to something that is neither a fragment constructor nor a function."),
