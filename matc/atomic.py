@@ -1,38 +1,393 @@
-"""Outputs appear whole or not at all: write a temporary file beside the
-target, then rename it over the target.  A failed or interrupted write leaves
-any earlier output untouched."""
+"""Writing outputs: whole or not at all, never over an input, never over a
+device node or a symlink.
+
+What a target path is decides how it is written (see matc(1), "Outputs"):
+
+* a regular file, or a name that does not exist yet: written to a temporary
+  file in the same directory, ``.NAME.matc-tmp-PID-RANDOM.EXT`` (ASCII only,
+  so a library that cannot take the real name can still write it), which is
+  then renamed over the target.  An existing target keeps its mode, and its
+  owner and group where that is permitted.  A symlink to a regular file
+  stays a symlink: the file it names is replaced.
+* a character device or a FIFO (``/dev/null``, ``/dev/stdout``, a named
+  pipe): written through, opened without creating or renaming anything.
+  When it is this process's own standard output or error, that stream is
+  written.
+* anything else (a directory, a block device, a socket): refused.
+
+A temporary file is removed on any exception and on SIGTERM, SIGINT and
+SIGHUP (which then end matc with status 128 + the signal's number).  One left
+by a process killed outright (SIGKILL) is removed by the next write to the
+same target once its process is gone or it has not changed for
+``STALE_TEMP_SECONDS``.
+
+Every failure here is a :class:`MatcError` with one E900 diagnostic naming
+the path.
+"""
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
-import tempfile
+import re
+import signal
+import stat
+import threading
+import time
 from pathlib import Path
+from typing import Iterable, Optional
+
+from .diagnostics import MatcError, diag
+from .display import display_path
+from .limits import STALE_TEMP_SECONDS
+
+TEMP_MARK = ".matc-tmp-"
+#: Longest part of the target's name kept in a temporary file's name (NAME_MAX is 255).
+_NAME_KEPT = 100
+_SAFE_CHAR = re.compile(r"[^A-Za-z0-9._+-]")
+_TEMP_TAIL = re.compile(r"(\d+)-[0-9a-f]{8}(\.[A-Za-z0-9_+-]*)?")
+
+#: (st_dev, st_ino) of every file this run has read as an input.
+_inputs: set[tuple[int, int]] = set()
+
+
+class Interrupted(BaseException):
+    """A terminating signal arrived while an output was being written.  A
+    BaseException, like KeyboardInterrupt, so that no ``except Exception``
+    swallows it on its way to matc.cli.main."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+    @property
+    def exit_status(self) -> int:
+        return 128 + self.signum
+
+    @property
+    def name(self) -> str:
+        try:
+            return signal.Signals(self.signum).name
+        except ValueError:
+            return f"signal {self.signum}"
+
+
+def write_error(path, reason: str) -> MatcError:
+    return MatcError([diag("E900", f"cannot write {display_path(path)}: {reason}")])
+
+
+def _reason(e: OSError) -> str:
+    return e.strerror or str(e)
+
+
+# --------------------------------------------------------------------------- inputs
+
+
+def _identity(path) -> Optional[tuple[int, int]]:
+    try:
+        st = os.stat(path)
+    except (OSError, ValueError):
+        return None
+    return st.st_dev, st.st_ino
+
+
+def note_input(path) -> None:
+    """Remember that this run reads ``path`` (it may then never be an output)."""
+    if path in (None, "-"):
+        return
+    ident = _identity(path)
+    if ident is not None:
+        _inputs.add(ident)
+
+
+def _is_input(st: os.stat_result) -> bool:
+    # Reading and writing the same character device (/dev/null, a terminal) loses nothing.
+    return not stat.S_ISCHR(st.st_mode) and (st.st_dev, st.st_ino) in _inputs
+
+
+def guard_outputs(outputs: Iterable[Optional[str]], inputs: Iterable[Optional[str]]) -> None:
+    """Before any work: note ``inputs`` and refuse (E900) an output that is one
+    of them, or two outputs that are one file, compared by identity (hard
+    links and symlinks included)."""
+    for p in inputs:
+        note_input(p)
+    seen: dict[tuple[int, int], str] = {}
+    for out in outputs:
+        if out in (None, "-"):
+            continue
+        try:
+            st = os.stat(out)
+        except (OSError, ValueError):
+            continue
+        if _is_input(st):
+            raise _input_error(out)
+        key = (st.st_dev, st.st_ino)
+        if key in seen and not stat.S_ISCHR(st.st_mode):
+            raise write_error(out, f"it is the same file as {display_path(seen[key])}, another output of this run")
+        seen[key] = out
+
+
+def _input_error(path) -> MatcError:
+    return write_error(path, "it is an input of this run; choose another output file")
+
+
+# --------------------------------------------------------------------------- signals
+
+
+_TERMINATING = tuple(getattr(signal, n) for n in ("SIGTERM", "SIGINT", "SIGHUP") if hasattr(signal, n))
+
+
+def _raise_interrupted(signum, frame):
+    _ignore_signals()      # the clean-up that follows must not be interrupted again
+    raise Interrupted(signum)
+
+
+def _ignore_signals():
+    for s in _TERMINATING:
+        with contextlib.suppress(OSError, ValueError):
+            signal.signal(s, signal.SIG_IGN)
 
 
 @contextlib.contextmanager
-def atomic_path(path: str, suffix: str = ""):
-    """Yields a temporary path in the target's directory; on success it is renamed
-    to ``path``, on any exception (KeyboardInterrupt included) it is removed."""
-    target = Path(path)
-    directory = target.parent if str(target.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix or target.suffix, dir=directory)
-    os.close(fd)
-    # mkstemp makes the file 0600; an output should get the mode any new file gets.
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
+def signals_raise():
+    """While inside, SIGTERM, SIGINT and SIGHUP raise :class:`Interrupted`
+    (in the main thread, where Python runs signal handlers; elsewhere and
+    where a signal does not exist, nothing changes).  Handlers are restored
+    on the way out.  A signal that was ignored when matc started (nohup)
+    stays ignored."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    saved = {}
+    for s in _TERMINATING:
+        try:
+            old = signal.getsignal(s)
+            if old is not signal.SIG_IGN:
+                saved[s] = old
+                signal.signal(s, _raise_interrupted)
+        except (OSError, ValueError):
+            continue
     try:
-        yield tmp
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+        yield
+    finally:
+        for s, old in saved.items():
+            with contextlib.suppress(OSError, ValueError, TypeError):
+                signal.signal(s, old if old is not None else signal.SIG_DFL)
 
 
-def write_atomic(path: str, data: bytes) -> None:
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
+# --------------------------------------------------------------------------- temporary files
+
+
+def _ascii_name(name: str) -> str:
+    return _SAFE_CHAR.sub("_", name)[:_NAME_KEPT]
+
+
+def temp_prefix(target: Path) -> str:
+    """The start of every temporary file's name for ``target``."""
+    return f".{_ascii_name(target.name)}{TEMP_MARK}"
+
+
+def _ascii_suffix(target: Path, suffix: str) -> str:
+    suffix = suffix or target.suffix
+    return suffix if not _SAFE_CHAR.search(suffix[1:]) else ""
+
+
+def _make_temp(directory: Path, prefix: str, suffix: str) -> str:
+    """A new empty file (0600) named PREFIX + PID-RANDOM + SUFFIX."""
+    for _ in range(100):
+        name = directory / f"{prefix}{os.getpid()}-{os.urandom(4).hex()}{suffix}"
+        try:
+            fd = os.open(name, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o600)
+        except FileExistsError:
+            continue
+        os.close(fd)
+        return str(name)
+    raise FileExistsError(errno.EEXIST, "cannot find an unused temporary file name")
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` still runs.  Where that cannot be told (not
+    POSIX), yes: the age rule alone then cleans up."""
+    if pid == os.getpid() or os.name != "posix":
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:          # EPERM: someone else's process
+        return True
+    return True
+
+
+def clean_leftovers(directory: Path, prefix: str, now: Optional[float] = None) -> list[str]:
+    """Remove the temporary files of one target that a killed run left: those
+    whose process is gone or that have not changed for STALE_TEMP_SECONDS.
+    Returns the names removed."""
+    now = time.time() if now is None else now
+    removed = []
+    try:
+        entries = list(os.scandir(directory))
+    except OSError:
+        return removed
+    for entry in entries:
+        if not entry.name.startswith(prefix):
+            continue
+        m = _TEMP_TAIL.fullmatch(entry.name[len(prefix):])
+        if m is None:
+            continue
+        try:
+            st = entry.stat(follow_symlinks=False)
+            if not stat.S_ISREG(st.st_mode):
+                continue
+            if _alive(int(m.group(1))) and now - st.st_mtime < STALE_TEMP_SECONDS:
+                continue
+            os.unlink(entry.path)
+            removed.append(entry.name)
+        except OSError:
+            continue
+    return removed
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _take_over(tmp: str, old: Optional[os.stat_result]) -> None:
+    """Give the temporary file the metadata the output should have: the old
+    file's mode, owner and group, or those of any new file."""
+    if old is None:
+        os.chmod(tmp, 0o666 & ~_umask())
+        return
+    if hasattr(os, "chown") and os.name == "posix":
+        with contextlib.suppress(OSError):      # not permitted: the file becomes ours
+            os.chown(tmp, old.st_uid, old.st_gid)
+    os.chmod(tmp, stat.S_IMODE(old.st_mode))
+
+
+# --------------------------------------------------------------------------- what a target is
+
+
+def _std_stream_fd(st: os.stat_result) -> Optional[int]:
+    """1 or 2 when ``st`` is this process's standard output or error."""
+    for fd in (1, 2):
+        try:
+            own = os.fstat(fd)
+        except OSError:
+            continue
+        if (own.st_dev, own.st_ino) == (st.st_dev, st.st_ino) and not stat.S_ISREG(st.st_mode):
+            return fd
+    return None
+
+
+def _target(path, in_place: bool = False) -> tuple[str, Path, Optional[os.stat_result]]:
+    """("file", the file to replace, its stat or None) or ("through", the path
+    to open, its stat); MatcError E900 for what matc does not write.
+    ``in_place``: the target is an input on purpose (matc fmt rewrites its
+    files), and only a regular file is rewritten."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        st = None
+    except OSError as e:
+        raise write_error(path, _reason(e))
+    if st is None or stat.S_ISREG(st.st_mode):
+        # A symlink (dangling too) keeps pointing where it did: replace what it names.
+        real = Path(os.path.realpath(path)) if os.path.islink(path) else Path(path)
+        if st is not None and _is_input(st) and not in_place:
+            raise _input_error(path)
+        return "file", real, st
+    if in_place:
+        raise write_error(path, "it is not a regular file, so it is not rewritten in place")
+    if stat.S_ISCHR(st.st_mode) or stat.S_ISFIFO(st.st_mode):
+        if _is_input(st):
+            raise _input_error(path)
+        return "through", Path(path), st
+    what = ("a directory" if stat.S_ISDIR(st.st_mode) else "a block device" if stat.S_ISBLK(st.st_mode)
+            else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a regular file")
+    raise write_error(path, f"it is {what}; matc writes regular files, character devices and FIFOs")
+
+
+@contextlib.contextmanager
+def _open_through(path: Path, st: os.stat_result):
+    """A binary file open on a device or FIFO, never creating anything."""
+    fd = _std_stream_fd(st)
+    if fd is not None:
+        import sys
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        fd = os.dup(fd)
+    else:
+        fd = os.open(path, os.O_WRONLY | getattr(os, "O_NOCTTY", 0) | getattr(os, "O_BINARY", 0))
+    with open(fd, "wb", closefd=True) as f:
+        yield f
+
+
+# --------------------------------------------------------------------------- writing
+
+
+@contextlib.contextmanager
+def atomic_path(path, suffix: str = "", *, in_place: bool = False):
+    """Yields a path to write the whole output to (for libraries that take a
+    file name); when the body returns, that is what ``path`` holds.  For a
+    regular target it is a temporary file beside it, renamed over it; for a
+    device or FIFO one in the system's temporary directory, copied to it.
+    ``suffix`` (default: the target's) ends the temporary name so a library
+    can tell the format.  ``in_place``: see :func:`_target`."""
+    with signals_raise():
+        kind, target, st = _target(path, in_place)
+        if kind == "file":
+            directory = target.parent
+        else:
+            import tempfile
+            directory = Path(tempfile.gettempdir())
+        prefix = temp_prefix(target)
+        try:
+            clean_leftovers(directory, prefix)
+            tmp = _make_temp(directory, prefix, _ascii_suffix(target, suffix))
+        except OSError as e:
+            raise write_error(path, _reason(e))
+        try:
+            yield tmp
+            if kind == "file":
+                _take_over(tmp, st)
+                os.replace(tmp, target)
+            else:
+                import shutil
+                with open(tmp, "rb") as src, _open_through(target, st) as dst:
+                    shutil.copyfileobj(src, dst, 1 << 20)
+                os.unlink(tmp)
+        except BaseException as e:
+            _ignore_signals()
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            if isinstance(e, OSError) and not isinstance(e, BrokenPipeError):
+                raise write_error(path, _reason(e)) from e
+            raise
+
+
+def _write_all(f, data: bytes) -> None:
+    f.write(data)
+    f.flush()
+
+
+def write_atomic(path, data: bytes, *, in_place: bool = False) -> None:
+    """``data`` to ``path``: atomically for a regular file (fsync'ed before the
+    rename), straight through for a device or FIFO."""
+    with signals_raise():
+        kind, target, st = _target(path, in_place)
+        if kind == "through":
+            try:
+                with _open_through(target, st) as f:
+                    _write_all(f, data)
+            except BrokenPipeError:
+                raise           # the reader went away, as for standard output
+            except OSError as e:
+                raise write_error(path, _reason(e)) from e
+            return
+        with atomic_path(path, in_place=in_place) as tmp:
+            with open(tmp, "wb") as f:
+                _write_all(f, data)
+                os.fsync(f.fileno())

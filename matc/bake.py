@@ -39,7 +39,7 @@ from typing import Callable, Iterator, Optional
 import numpy as np
 
 from . import __version__
-from .atomic import atomic_path
+from .atomic import atomic_path, write_error
 from .context import BakeContext
 from .diagnostics import MatcError, diag
 from .evaluate import evaluate, plane_points, sample_offsets
@@ -294,23 +294,25 @@ def _spec(kind, settings, width, height, meta):
 
 
 class _Writer:
-    def __init__(self, path, kind, settings, width, height, meta):
+    """Scanlines into ``tmp`` (the temporary file); errors name ``path``, the output."""
+
+    def __init__(self, tmp, path, kind, settings, width, height, meta):
         import OpenImageIO as oiio
-        self.kind, self.settings = kind, settings
-        self.out = oiio.ImageOutput.create(path)
-        if self.out is None or not self.out.open(path, _spec(kind, settings, width, height, meta)):
+        self.kind, self.settings, self.path = kind, settings, path
+        self.out = oiio.ImageOutput.create(tmp)
+        if self.out is None or not self.out.open(tmp, _spec(kind, settings, width, height, meta)):
             msg = (self.out.geterror() if self.out is not None else oiio.geterror()) or "unknown error"
-            raise MatcError([diag("E900", f"cannot write {path}: {msg.strip()}")])
+            raise write_error(path, msg.strip())
 
     def write(self, y0, y1, px):
         data = to_png_bytes(px, self.settings) if self.kind == "png" else \
             np.ascontiguousarray(px, dtype=np.float32)
         if not self.out.write_scanlines(y0, y1, 0, data):
-            raise MatcError([diag("E900", f"cannot write scanlines: {self.out.geterror().strip()}")])
+            raise write_error(self.path, f"cannot write scanlines: {self.out.geterror().strip()}")
 
     def close(self):
         if not self.out.close():
-            raise MatcError([diag("E900", f"cannot finish the image: {self.out.geterror().strip()}")])
+            raise write_error(self.path, f"cannot finish the image: {self.out.geterror().strip()}")
 
 
 def bake_to_file(material: Material, settings: BakeSettings, path: str, context: Optional[BakeContext] = None,
@@ -325,27 +327,26 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
     t0 = time.perf_counter()
     meta = metadata(material, settings, context, source_sha256)
     const = _Constancy()
-    try:
-        with atomic_path(path) as tmp:
-            w = _Writer(tmp, kind, settings, settings.width, settings.height, meta)
-            try:
-                for y0, y1, px in bake_bands(material, settings, context, band_points=band_points):
-                    const.add(px)
-                    w.write(y0, y1, px)
-                    if progress is not None:
-                        progress(y1, settings.height)
-            except BaseException:
-                w.out.close()       # the file is discarded; its own errors do not matter
-                raise
+    # atomic_path: E900 naming ``path`` for what cannot be written; the temporary
+    # file goes on any exception and on SIGTERM, SIGINT and SIGHUP.
+    with atomic_path(path) as tmp:
+        w = _Writer(tmp, path, kind, settings, settings.width, settings.height, meta)
+        try:
+            for y0, y1, px in bake_bands(material, settings, context, band_points=band_points):
+                const.add(px)
+                w.write(y0, y1, px)
+                if progress is not None:
+                    progress(y1, settings.height)
+        except BaseException:
+            w.out.close()       # the file is discarded; its own errors do not matter
+            raise
+        w.close()
+        value = const.value()
+        width, height = settings.width, settings.height
+        if value is not None and settings.shrink_constant and (width, height) != (1, 1):
+            width = height = 1
+            w = _Writer(tmp, path, kind, settings, 1, 1, {**meta, "matc:shrunk_from":
+                                                          f"{settings.width}x{settings.height}"})
+            w.write(0, 1, np.asarray(value, dtype=settings.dtype).reshape(1, 1, -1))
             w.close()
-            value = const.value()
-            width, height = settings.width, settings.height
-            if value is not None and settings.shrink_constant and (width, height) != (1, 1):
-                width = height = 1
-                w = _Writer(tmp, kind, settings, 1, 1, {**meta, "matc:shrunk_from":
-                                                        f"{settings.width}x{settings.height}"})
-                w.write(0, 1, np.asarray(value, dtype=settings.dtype).reshape(1, 1, -1))
-                w.close()
-    except OSError as e:
-        raise MatcError([diag("E900", f"cannot write {path}: {e.strerror or e}")])
     return BakeResult(path, width, height, settings.channels, value, time.perf_counter() - t0)

@@ -60,28 +60,77 @@ def cli():
 
 
 def main(argv=None):
+    from . import streams
+    streams.setup()
+    rc = _run(argv)
+    try:
+        streams.flush_stdout()
+    except BrokenPipeError:
+        streams.silence_stdout()
+    except OSError as e:
+        streams.silence_stdout()
+        _error(f"cannot write standard output: {e.strerror or e}")
+        rc = EXIT_TROUBLE
+    sys.exit(rc)
+
+
+def _error(message: str, code: str = "E900") -> None:
+    """A one-line diagnostic without a location, as matc.report writes them."""
+    from .display import display
+    click.echo(f"matc: error: {display(message, limit=None)} [{code}]", err=True)
+
+
+def _interrupted(signum: int) -> int:
+    from .atomic import Interrupted
+    e = Interrupted(signum)
+    click.echo(f"matc: interrupted by {e.name}; no output was left half-written", err=True)
+    return e.exit_status
+
+
+def _run(argv) -> int:
+    """The command's exit status; whatever it raised, reported in one line."""
+    import signal
+    from . import streams
+    from .atomic import Interrupted
+    from .diagnostics import MatcError
     try:
         rc = cli.main(args=argv, prog_name="matc", standalone_mode=False)
+    except SystemExit as e:
+        rc = e.code if isinstance(e.code, int) or e.code is None else EXIT_TROUBLE
     except click.exceptions.Exit as e:
         rc = e.exit_code
     except click.ClickException as e:
         e.show()
         rc = EXIT_TROUBLE
-    except click.exceptions.Abort:
-        click.echo("matc: interrupted", err=True)
-        rc = EXIT_TROUBLE
-    except KeyboardInterrupt:
-        click.echo("matc: interrupted", err=True)
-        rc = EXIT_TROUBLE
+    except Interrupted as e:
+        rc = _interrupted(e.signum)
+    except (click.exceptions.Abort, KeyboardInterrupt) as e:
+        cause = e.__cause__ or e.__context__
+        rc = _interrupted(cause.signum if isinstance(cause, Interrupted) else signal.SIGINT)
+    except MatcError as e:
+        from .commands.common import exit_status, show
+        show(list(e.diagnostics))
+        rc = exit_status(e.diagnostics)
     except BrokenPipeError:
         # The reader went away (matc ... | head): not an error worth a message.
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
+        streams.silence_stdout()
         rc = EXIT_OK
+    except OSError as e:
+        if os.environ.get("MATC_DEBUG"):
+            raise
+        # Files are read and written with their own diagnostics: what is left is a standard stream.
+        if e.filename is None:
+            streams.silence_stdout()
+            _error(f"cannot write standard output: {e.strerror or e}")
+        else:
+            from .display import display_path
+            _error(f"{display_path(e.filename)}: {e.strerror or e}")
+        rc = EXIT_TROUBLE
     except Exception as e:  # never a traceback, unless asked for
         if os.environ.get("MATC_DEBUG"):
             raise
-        click.echo(f"matc: internal error: {type(e).__name__}: {e} (set MATC_DEBUG=1 for a traceback)",
-                   err=True)
+        from .display import display
+        click.echo(f"matc: internal error: {type(e).__name__}: {display(str(e))} "
+                   "(set MATC_DEBUG=1 for a traceback)", err=True)
         rc = EXIT_TROUBLE
-    sys.exit(rc if isinstance(rc, int) else EXIT_OK)
+    return rc if isinstance(rc, int) else EXIT_OK

@@ -22,3 +22,6 @@ MAX_BITMAP_TEXELS = 1 << 28
 MAX_IMAGE_PIXELS = 1 << 30
 #: Samples per pixel a bake may ask for.
 MAX_SAMPLES = 1024
+#: A matc temporary file (".NAME.matc-tmp-PID-RANDOM.EXT") unchanged for this
+#: long is a leftover of a killed run even when its process id is in use again.
+STALE_TEMP_SECONDS = 3600

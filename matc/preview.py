@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Optional
@@ -50,7 +49,7 @@ from typing import Iterable, Optional
 import numpy as np
 
 from . import __version__
-from .atomic import atomic_path
+from .atomic import atomic_path, write_error
 from .context import BakeContext, LightSource, normalize
 from .diagnostics import MatcError, diag
 from .evaluate import evaluate, needed, output_root, sample_offsets
@@ -311,12 +310,6 @@ def image_kind(path: str) -> str:
     raise MatcError([diag("E901", f"cannot tell the image format of '{path}': the preview must end in .png or .exr")])
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def write_image(pixels: np.ndarray, path: str, metadata: Optional[dict] = None) -> None:
     """Write (H, W, 3) linear ``pixels`` to ``path`` (.png 8-bit sRGB, .exr half)
     atomically; only ``metadata`` and the matc version go into the file."""
@@ -335,19 +328,15 @@ def write_image(pixels: np.ndarray, path: str, metadata: Optional[dict] = None) 
         data = np.ascontiguousarray(pixels, dtype=np.float32)
     for key, value in (metadata or {}).items():
         spec.attribute(key, value)
-    try:
-        with atomic_path(path) as tmp:
-            out = oiio.ImageOutput.create(tmp)
-            if out is None or not out.open(tmp, spec):
-                msg = (out.geterror() if out is not None else oiio.geterror()) or "unknown error"
-                raise MatcError([diag("E900", f"cannot write {path}: {msg.strip()}")])
-            ok = out.write_image(data)
-            err = out.geterror()
-            if not out.close() or not ok:
-                raise MatcError([diag("E900", f"cannot write {path}: {(err or out.geterror()).strip()}")])
-            os.chmod(tmp, 0o666 & ~_umask())     # mkstemp makes 0600; an image is for others to read
-    except OSError as e:
-        raise MatcError([diag("E900", f"cannot write {path}: {e.strerror or e}")])
+    with atomic_path(path) as tmp:      # E900 for what cannot be written, naming ``path``
+        out = oiio.ImageOutput.create(tmp)
+        if out is None or not out.open(tmp, spec):
+            msg = (out.geterror() if out is not None else oiio.geterror()) or "unknown error"
+            raise write_error(path, msg.strip())
+        ok = out.write_image(data)
+        err = out.geterror()
+        if not out.close() or not ok:
+            raise write_error(path, (err or out.geterror()).strip())
 
 
 def preview_to_file(material: Material, path: str, settings: PreviewSettings = PreviewSettings(),

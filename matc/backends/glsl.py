@@ -790,8 +790,8 @@ def emit_glsl_cli(program: Program, *, version: str = "450", form: str = "functi
     res = emit_glsl(program, version=version, form=form, source_name=program.source, **kw)
     if interface_out:
         from ..atomic import write_atomic
-        write_atomic(interface_out, interface_json(res).encode("utf-8"))
-    return res.source.encode("utf-8")
+        write_atomic(interface_out, interface_json(res).encode("utf-8", "backslashreplace"))
+    return res.source.encode("utf-8", "backslashreplace")   # a file name that was not UTF-8
 
 
 # --------------------------------------------------------------------------- noise

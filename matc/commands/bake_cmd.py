@@ -6,7 +6,8 @@ import sys
 
 import click
 
-from .common import INPUT_KINDS, build_context, color_option, input_kind, show, trouble, vml_bitmaps
+from .common import (INPUT_KINDS, build_context, color_option, environment_file, guard_outputs, input_kind,
+                     option_files, show, trouble, vml_bitmaps)
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -90,6 +91,7 @@ def command(file, out, material, label, side, size, samples, precision, fmt, eng
     width, height = _size(size)
     min_level = Severity.WARNING if quiet else Severity.NOTE
     try:
+        guard_outputs([out], [file, scene, *option_files(bitmaps), environment_file(environment)])
         from .. import context as ctxmod
         from ..scene import load_scene
         sc = load_scene(scene) if scene else None

@@ -5,7 +5,6 @@ import sys
 
 import click
 
-from ..atomic import write_atomic
 from ..diagnostics import Diagnostic, Severity
 from ..report import format_text
 
@@ -39,18 +38,60 @@ def trouble(diags: list[Diagnostic]) -> bool:
     return any((d.code == "E112" and d.span is None) or d.code in ("E901", "E702") for d in diags)
 
 
-def write_output(out: str | None, data: bytes, binary: bool = False) -> None:
-    """To ``out`` atomically, or to stdout when ``out`` is None or "-"."""
-    if out in (None, "-"):
-        if binary and sys.stdout.isatty():
-            raise click.UsageError("refusing to write binary output to a terminal; use -o FILE or a pipe")
+def exit_status(diags) -> int:
+    """For diagnostics that stopped a command: 2 for usage, I/O and context
+    trouble (E900, E901, E702, E703, an unreadable input), else 1."""
+    from ..diagnostics import has_errors
+    io = trouble(diags) or any(d.code in ("E900", "E703") for d in diags)
+    return 1 if has_errors(diags) and not io else 2
+
+
+def guard_outputs(outputs, inputs) -> None:
+    """Refuse (E900, before any work) an output that is an input of this run or
+    another output; ``inputs`` may hold "-" and None (skipped)."""
+    from ..atomic import guard_outputs as guard
+    guard(outputs, inputs)
+
+
+def option_files(specs, sep: str = "=") -> list[str]:
+    """The file names in NODE=FILE options (--bitmap)."""
+    return [spec.partition(sep)[2] for spec in specs or () if sep in spec]
+
+
+def environment_file(spec) -> str | None:
+    """The image an --environment image:FILE reads."""
+    return spec[len("image:"):] if spec and spec.startswith("image:") else None
+
+
+def encode_text(text: str) -> bytes:
+    """A report or source as UTF-8; a file name that was not UTF-8 (surrogate
+    escapes) is written as backslash escapes instead of failing."""
+    return text.encode("utf-8", "backslashreplace")
+
+
+def write_output(out: str | None, data: bytes | str, binary: bool = False) -> None:
+    """To ``out`` (see matc.atomic: atomically for a regular file, through for
+    a device or FIFO), or to stdout when ``out`` is None or "-".  A failure is a
+    MatcError E900 naming the file."""
+    from ..atomic import write_atomic
+    if isinstance(data, str):
+        data = encode_text(data)
+    if out not in (None, "-"):
+        write_atomic(out, data)
+        return
+    if binary and sys.stdout.isatty():
+        raise click.UsageError("refusing to write binary output to a terminal; use -o FILE or a pipe")
+    try:
+        sys.stdout.flush()
         sys.stdout.buffer.write(data)
         sys.stdout.buffer.flush()
-        return
-    try:
-        write_atomic(out, data)
+    except BrokenPipeError:
+        raise
     except OSError as e:
-        raise click.ClickException(f"cannot write {out}: {e.strerror or e}")
+        from .. import streams
+        from ..diagnostics import MatcError, diag
+        streams.silence_stdout()      # reported here, once: not again by the last flush
+        raise MatcError([diag("E900", f"cannot write standard output: {e.strerror or e}")]) from e
 
 
 def color_option(f):

@@ -5,7 +5,7 @@ import click
 
 from ..compiler import compile_paths, emit
 from ..diagnostics import Severity
-from .common import INPUT_KINDS, color_option, input_kind, show, trouble, write_output
+from .common import INPUT_KINDS, color_option, guard_outputs, input_kind, show, trouble, write_output
 
 TARGETS = ["bytes", "json"]
 
@@ -62,12 +62,13 @@ def command(files, target, out, opt, emit_what, node_id, create_node, real64_ord
     Diagnostics go to standard error.  Exit status: 0 compiled, 1 the input has
     errors (nothing is written), 2 usage or I/O trouble.
     """
+    guard_outputs([out, interface_out], [*files, scene])
     res = compile_paths(files, optimise=opt > 0, emit_ir=emit_what == "ir",
                         kind=input_kind(input_format), materials=materials, scene=scene)
     show(res.diagnostics, color)
     if emit_what == "ir":
         text = "".join(f";; {m} after {p}\n{t}\n" for m, p, t in res.ir_dumps)
-        write_output(out, text.encode("utf-8"))
+        write_output(out, text)
         raise SystemExit(1 if res.program is None else 0)
     if res.program is None:
         n = sum(1 for d in res.diagnostics if d.level >= Severity.ERROR)
@@ -86,11 +87,9 @@ def command(files, target, out, opt, emit_what, node_id, create_node, real64_ord
             data = emit_glsl_cli(res.program, version=glsl_version, form=glsl_form,
                                  output=glsl_output, side=glsl_side, interface_out=interface_out,
                                  material=materials[0] if materials else None, context=context)
-        except MatcError as e:
+        except MatcError as e:     # E900 included: --interface-out that cannot be written
             show(list(e.diagnostics), color)
             raise SystemExit(2)
-        except OSError as e:
-            raise click.ClickException(f"cannot write {interface_out}: {e.strerror or e}")
     else:
         from ..diagnostics import MatcError
         try:

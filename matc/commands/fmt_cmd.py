@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import difflib
-import os
 import sys
 from pathlib import Path
 
@@ -66,8 +65,8 @@ def command(files, check, show_diff, color):
         else:
             try:
                 _replace(path, new.encode("utf-8"))
-            except OSError as e:
-                show([diag("E900", f"cannot write {path}: {e.strerror or e}")], color)
+            except MatcError as e:      # E900: not a regular file, or it cannot be written
+                show(list(e.diagnostics), color)
                 trouble = True
                 continue
             click.echo(f"reformatted {name}", err=True)
@@ -79,12 +78,7 @@ def command(files, check, show_diff, color):
 
 
 def _replace(path: str, data: bytes) -> None:
-    """Write ``data`` over ``path`` atomically, keeping the file's permissions."""
-    from ..atomic import atomic_path
-    mode = os.stat(path).st_mode & 0o7777
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, mode)
+    """Write ``data`` over ``path`` atomically, keeping the file's mode, owner
+    and group, and a symlink a symlink; only a regular file is rewritten."""
+    from ..atomic import write_atomic
+    write_atomic(path, data, in_place=True)

@@ -8,7 +8,7 @@ import click
 
 from .. import ir
 from ..diagnostics import Severity, diag, has_errors
-from .common import INPUT_KINDS, color_option, input_kind, show, trouble, write_output
+from .common import INPUT_KINDS, color_option, guard_outputs, input_kind, show, trouble, write_output
 
 
 @click.command("import")
@@ -35,6 +35,7 @@ def command(file, out, bitmap_dir, no_bitmaps, input_format, color):
     from ..decompile import decompile, same_graph
     from ..inputs import read_input, sniff
 
+    guard_outputs([out], [file])
     kind = input_kind(input_format)
     name = "<stdin>" if file == "-" else file
     diags: list = []
@@ -103,10 +104,11 @@ def command(file, out, bitmap_dir, no_bitmaps, input_format, color):
     diags += result.diagnostics
     _verify(result.text, materials, result.diagnostics, diags, same_graph)
     show(sorted(diags, key=lambda d: d.sort_key()), color)
-    write_output(out, result.text.encode("utf-8"))
+    write_output(out, result.text)
     if out not in (None, "-"):
-        click.echo(f"matc import: {len(materials)} material{'s' if len(materials) != 1 else ''} from {name} "
-                   f"-> {out}" + (f" (+{len(images)} bitmap image{'s' if len(images) != 1 else ''})" if images else ""),
+        from ..display import display_path
+        click.echo(f"matc import: {len(materials)} material{'s' if len(materials) != 1 else ''} from "
+                   f"{display_path(name)} -> {display_path(out)}" + (f" (+{len(images)} bitmap image{'s' if len(images) != 1 else ''})" if images else ""),
                    err=True)
     raise SystemExit(1 if has_errors(diags) else 0)
 
@@ -132,7 +134,8 @@ def _write_bitmaps(bitmaps, folder: str, stem: str, diags: list) -> dict:
     """Each bitmap as ``STEM.nID.exr`` (float, linear; channels R, G, B for
     color_r/g/b, other layers by their own names).  node id -> path."""
     import OpenImageIO as oiio
-    from ..atomic import atomic_path
+    from ..atomic import atomic_path, write_error
+    from ..diagnostics import MatcError
     out = {}
     try:
         Path(folder).mkdir(parents=True, exist_ok=True)
@@ -149,16 +152,16 @@ def _write_bitmaps(bitmaps, folder: str, stem: str, diags: list) -> dict:
         spec.attribute("compression", "zip")
         spec.attribute("matc:source", f"VML bitmap node n{bm.node_id} {bm.name}")
         try:
-            with atomic_path(path, ".exr") as tmp:
+            with atomic_path(path, ".exr") as tmp:      # E900 naming ``path`` when it cannot be written
                 o = oiio.ImageOutput.create(tmp)
                 if o is None or not o.open(tmp, spec):
-                    raise OSError(oiio.geterror() or "cannot create the image")
+                    raise write_error(path, oiio.geterror() or "cannot create the image")
                 ok = o.write_image(px)
                 o.close()
                 if not ok:
-                    raise OSError(oiio.geterror() or "cannot write the image")
-        except OSError as e:
-            diags.append(diag("E900", f"cannot write {path}: {e}"))
+                    raise write_error(path, oiio.geterror() or "cannot write the image")
+        except MatcError as e:
+            diags.extend(e.diagnostics)
             continue
         if bm.depth > 1:
             diags.append(diag("W620", f"bitmap node n{bm.node_id} has {bm.depth} slices; {path} holds the first"))

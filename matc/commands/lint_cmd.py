@@ -8,7 +8,7 @@ import click
 from ..compiler import lint_paths
 from ..diagnostics import Severity
 from ..report import FORMATS
-from .common import INPUT_KINDS, color_option, input_kind, trouble, use_color, write_output
+from .common import INPUT_KINDS, color_option, guard_outputs, input_kind, trouble, use_color, write_output
 
 FAIL_ON = {"error": Severity.ERROR, "warning": Severity.WARNING, "note": Severity.NOTE, "never": None}
 
@@ -33,6 +33,7 @@ def command(files, fmt, fail_on, out, input_format, color, scene=None):
     Exit status: 0 clean, 1 findings at or above --fail-on, 2 usage or I/O
     trouble.
     """
+    guard_outputs([out], [*files, scene])
     diags = lint_paths(files, kind=input_kind(input_format), scene=scene)
     if fmt == "text":
         text = FORMATS["text"](diags, color=use_color(color, sys.stdout) if out in (None, "-") else False)
@@ -43,7 +44,7 @@ def command(files, fmt, fail_on, out, input_format, color, scene=None):
                    err=True)
     else:
         text = FORMATS[fmt](diags)
-    write_output(out, text.encode("utf-8"))
+    write_output(out, text)
     if trouble(diags):
         raise SystemExit(2)
     limit = FAIL_ON[fail_on]

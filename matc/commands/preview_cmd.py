@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import click
 
-from .common import INPUT_KINDS, build_context, color_option, input_kind, show, trouble, vml_bitmaps
+from .common import (INPUT_KINDS, build_context, color_option, environment_file, guard_outputs, input_kind,
+                     option_files, show, trouble, vml_bitmaps)
 
 
 def context_options(f):
@@ -80,6 +81,7 @@ def command(file, out, material, label, size, samples, precision, cutaway, alter
     """
     from ..diagnostics import MatcError
     try:
+        guard_outputs([out], [file, scene, *option_files(bitmaps), environment_file(environment)])
         from ..scene import load_scene
         sc = load_scene(scene) if scene else None
         from ..preview import PreviewSettings, image_kind, preview_to_file

@@ -37,6 +37,8 @@ def read_source(path: str) -> tuple[Optional[str], list[Diagnostic]]:
         data = Path(path).read_bytes()
     except OSError as e:
         return None, [diag("E112", f"cannot read {path}: {e.strerror or e}", None)]
+    from ..atomic import note_input
+    note_input(path)    # an imported file is an input of the run: never an output
     try:
         return data.decode("utf-8"), []
     except UnicodeDecodeError as e:
