@@ -1,0 +1,473 @@
+"""Outputs at the edges: never over an input, the right thing for every kind
+of target (regular file, symlink, character device, FIFO, directory, block
+device, socket), the mode and owner kept, temporary files that are obviously
+matc's and never left behind, broken standard streams and names that are
+not UTF-8.  Every run of matc is a real subprocess; device nodes are scratch
+nodes in tmp_path (CI runs as root), never the real /dev ones."""
+from __future__ import annotations
+
+import os
+import shlex
+import socket
+import stat
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+MARBLE = ROOT / "stdlib_materials" / "marble.mat"
+RED = "material red { output color(front: rgb(1, 0, 0)) }\n"
+UGLY = "material   red {output color(front: rgb(1,0,0))}\n"       # fmt would change it
+POSIX = pytest.mark.skipif(os.name != "posix", reason="POSIX file kinds")
+
+
+def matc(*args, cwd, stdout=subprocess.PIPE, env_extra=None, timeout=180, input=None):
+    env = {k: v for k, v in os.environ.items() if k != "MATC_DEBUG"}
+    env["PYTHONPATH"] = str(ROOT)
+    env.update(env_extra or {})
+    argv = [sys.executable, "-m", "matc", *[a if isinstance(a, bytes) else str(a) for a in args]]
+    r = subprocess.run(argv, cwd=cwd, stdout=stdout, stderr=subprocess.PIPE, env=env, timeout=timeout,
+                       input=input)
+    assert b"Traceback" not in r.stderr and b"internal error" not in r.stderr, r.stderr
+    assert b"Exception ignored" not in r.stderr, r.stderr
+    return r
+
+
+def shell(cmd: str, cwd, timeout=180):
+    """``python -m matc`` under /bin/sh, for redirections such as ``>&-``."""
+    env = {k: v for k, v in os.environ.items() if k != "MATC_DEBUG"}
+    env["PYTHONPATH"] = str(ROOT)
+    full = f"exec {shlex.quote(sys.executable)} -m matc {cmd}"
+    r = subprocess.run(["/bin/sh", "-c", full], cwd=cwd, capture_output=True, env=env, timeout=timeout)
+    assert b"Traceback" not in r.stderr and b"internal error" not in r.stderr, r.stderr
+    assert b"Exception ignored" not in r.stderr, r.stderr
+    return r
+
+
+def one_e900(r, name: str) -> str:
+    text = r.stderr.decode("utf-8", "replace")
+    lines = [l for l in text.splitlines() if "[E900]" in l]
+    assert len(lines) == 1 and name in lines[0], text
+    return lines[0]
+
+
+def leftovers(*dirs) -> list[str]:
+    return [p.name for d in dirs for p in Path(d).iterdir() if ".matc-tmp-" in p.name]
+
+
+@pytest.fixture
+def red(tmp_path) -> Path:
+    p = tmp_path / "red.mat"
+    p.write_text(RED, encoding="utf-8")
+    return p
+
+
+def scratch_node(path: Path, kind: int, major: int, minor: int) -> Path:
+    try:
+        os.mknod(path, kind | 0o666, os.makedev(major, minor))
+    except (PermissionError, AttributeError, OSError) as e:
+        pytest.skip(f"cannot make a device node here: {e}")
+    return path
+
+
+# --------------------------------------------------------------------------- never over an input
+
+
+@pytest.mark.parametrize("how", ["same", "hardlink", "symlink"])
+@pytest.mark.parametrize("command", ["lint", "compile", "import"])
+def test_an_output_is_never_an_input(tmp_path, red, command, how):
+    src = red
+    if command == "import":
+        src = tmp_path / "red.json"
+        assert matc("compile", "-t", "json", "-o", src, red, cwd=tmp_path).returncode == 0
+    out = src
+    if how == "hardlink":
+        out = tmp_path / "link"
+        os.link(src, out)
+    elif how == "symlink":
+        out = tmp_path / "sym"
+        out.symlink_to(src.name)
+    before = src.read_bytes()
+    args = [command, src, "-o", out] if command != "compile" else ["compile", "-t", "json", src, "-o", out]
+    r = matc(*args, cwd=tmp_path)
+    assert r.returncode == 2
+    assert "an input of this run" in one_e900(r, out.name)
+    assert src.read_bytes() == before
+    assert how != "symlink" or out.is_symlink()
+
+
+def test_an_imported_file_is_an_input_too(tmp_path):
+    lib = tmp_path / "lib.mat"
+    lib.write_text("fn half(x) = x * 0.5\n", encoding="utf-8")
+    main = tmp_path / "main.mat"
+    main.write_text('import "lib.mat"\nmaterial m { output color(front: half(rgb(1, 1, 1))) }\n', encoding="utf-8")
+    before = lib.read_bytes()
+    r = matc("compile", "-t", "json", main, "-o", lib, cwd=tmp_path)
+    assert r.returncode == 2 and "an input of this run" in one_e900(r, "lib.mat")
+    assert lib.read_bytes() == before
+
+
+def test_two_outputs_that_are_one_file_are_refused(tmp_path, red):
+    out = tmp_path / "both.glsl"
+    out.write_text("old", encoding="utf-8")
+    r = matc("compile", "-t", "glsl", red, "-o", out, "--interface-out", out, cwd=tmp_path)
+    assert r.returncode == 2 and "another output" in one_e900(r, "both.glsl")
+    assert out.read_text(encoding="utf-8") == "old"
+
+
+@pytest.mark.parametrize("command", ["bake", "preview"])
+def test_bake_and_preview_never_write_over_a_bitmap_scene_or_environment(tmp_path, red, command):
+    image = tmp_path / "image.png"
+    assert matc(command, red, "-o", image, "--size", "8", cwd=tmp_path).returncode == 0
+    before = image.read_bytes()
+    for extra in (["--bitmap", f"4={image}"], ["--environment", f"image:{image}"]):
+        r = matc(command, red, "-o", image, "--size", "8", *extra, cwd=tmp_path)
+        assert r.returncode == 2 and "an input of this run" in one_e900(r, "image.png")
+        assert image.read_bytes() == before
+    r = matc(command, image, "-o", image, "--size", "8", cwd=tmp_path)     # the input itself
+    assert r.returncode == 2 and image.read_bytes() == before
+
+
+def test_fmt_still_rewrites_its_files_in_place_through_a_symlink_keeping_the_mode(tmp_path):
+    real = tmp_path / "real.mat"
+    real.write_text(UGLY, encoding="utf-8")
+    real.chmod(0o600)
+    link = tmp_path / "link.mat"
+    link.symlink_to("real.mat")
+    r = matc("fmt", link, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert link.is_symlink() and real.read_text(encoding="utf-8") != UGLY
+    assert stat.S_IMODE(real.stat().st_mode) == 0o600
+
+
+@POSIX
+def test_fmt_does_not_rewrite_a_fifo_in_place(tmp_path):
+    fifo = tmp_path / "in.mat"
+    os.mkfifo(fifo)
+    writer = threading.Thread(target=lambda: fifo.write_text(UGLY, encoding="utf-8"))
+    writer.start()
+    r = matc("fmt", fifo, cwd=tmp_path, timeout=60)
+    writer.join(10)
+    assert r.returncode == 2 and "not a regular file" in one_e900(r, "in.mat")
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
+
+
+# --------------------------------------------------------------------------- regular files and symlinks
+
+
+def test_an_existing_output_keeps_its_mode(tmp_path, red):
+    out = tmp_path / "o.json"
+    out.write_text("old", encoding="utf-8")
+    out.chmod(0o600)
+    assert matc("compile", "-t", "json", red, "-o", out, cwd=tmp_path).returncode == 0
+    assert stat.S_IMODE(out.stat().st_mode) == 0o600 and out.read_text(encoding="utf-8") != "old"
+    out.chmod(0o640)
+    assert matc("bake", red, "-o", tmp_path / "b.png", "--size", "4", cwd=tmp_path).returncode == 0
+    png = tmp_path / "b.png"
+    png.chmod(0o604)
+    assert matc("bake", red, "-o", png, "--size", "4", cwd=tmp_path).returncode == 0
+    assert stat.S_IMODE(png.stat().st_mode) == 0o604
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0, reason="chown needs root")
+def test_an_existing_output_keeps_its_owner_and_group(tmp_path, red):
+    out = tmp_path / "o.json"
+    out.write_text("old", encoding="utf-8")
+    os.chown(out, 12345, 23456)
+    assert matc("compile", "-t", "json", red, "-o", out, cwd=tmp_path).returncode == 0
+    st = out.stat()
+    assert (st.st_uid, st.st_gid) == (12345, 23456)
+
+
+def test_a_symlink_to_a_file_stays_a_symlink_and_its_target_is_replaced(tmp_path, red):
+    (tmp_path / "sub").mkdir()
+    target = tmp_path / "sub" / "target.json"
+    target.write_text("old", encoding="utf-8")
+    link = tmp_path / "link.json"
+    link.symlink_to(target)
+    dangling = tmp_path / "dangling.json"
+    dangling.symlink_to(tmp_path / "sub" / "new.json")
+    for out in (link, dangling):
+        assert matc("compile", "-t", "json", red, "-o", out, cwd=tmp_path).returncode == 0
+        assert out.is_symlink() and out.read_text(encoding="utf-8").startswith("{")
+    assert leftovers(tmp_path, tmp_path / "sub") == []
+
+
+# --------------------------------------------------------------------------- devices and FIFOs
+
+
+@POSIX
+@pytest.mark.parametrize("command", ["lint", "compile", "import"])
+def test_a_character_device_is_written_through_and_stays_a_device(tmp_path, red, command):
+    null = scratch_node(tmp_path / "null", stat.S_IFCHR, 1, 3)
+    link = tmp_path / "to-null"
+    link.symlink_to(null)
+    src = red if command != "import" else tmp_path / "red.json"
+    if command == "import":
+        matc("compile", "-t", "json", red, "-o", src, cwd=tmp_path)
+    for out in (null, link):
+        r = matc(command, src, "-o", out, cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+    assert stat.S_ISCHR(os.lstat(null).st_mode) and link.is_symlink()
+    assert leftovers(tmp_path) == []
+
+
+@POSIX
+def test_bake_to_a_character_device_named_like_an_image(tmp_path, red):
+    node = scratch_node(tmp_path / "null.exr", stat.S_IFCHR, 1, 3)
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    r = matc("bake", red, "-o", node, "--size", "8", cwd=tmp_path, env_extra={"TMPDIR": str(tmp)})
+    assert r.returncode == 0, r.stderr
+    assert stat.S_ISCHR(os.lstat(node).st_mode) and leftovers(tmp_path, tmp) == []
+
+
+def _read_fifo(path: Path, got: list):
+    with open(path, "rb") as f:
+        got.append(f.read())
+
+
+@POSIX
+@pytest.mark.parametrize("what", ["json", "png"])
+def test_a_fifo_gets_the_output_and_stays_a_fifo(tmp_path, red, what):
+    fifo = tmp_path / f"pipe.{what}"
+    os.mkfifo(fifo)
+    got: list = []
+    reader = threading.Thread(target=_read_fifo, args=(fifo, got), daemon=True)
+    reader.start()
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    if what == "json":
+        r = matc("compile", "-t", "json", red, "-o", fifo, cwd=tmp_path, timeout=60)
+    else:
+        r = matc("bake", red, "-o", fifo, "--size", "8", cwd=tmp_path, timeout=60, env_extra={"TMPDIR": str(tmp)})
+    reader.join(30)
+    assert r.returncode == 0, r.stderr
+    assert got and got[0].startswith(b"{" if what == "json" else b"\x89PNG")
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode) and leftovers(tmp_path, tmp) == []
+
+
+@pytest.mark.skipif(not Path("/proc/self/fd/1").exists(), reason="needs /proc")
+def test_a_symlink_to_standard_output_writes_to_standard_output(tmp_path, red):
+    """What -o /dev/stdout does: /dev/stdout -> /proc/self/fd/1 -> the pipe."""
+    link = tmp_path / "stdout"
+    link.symlink_to("/proc/self/fd/1")
+    r = matc("compile", "-t", "json", red, "-o", link, cwd=tmp_path)
+    assert r.returncode == 0 and r.stdout.startswith(b"{"), r.stderr
+    assert link.is_symlink()
+    png = tmp_path / "stdout.png"
+    png.symlink_to("/proc/self/fd/1")
+    r = matc("bake", red, "-o", png, "--size", "4", cwd=tmp_path)
+    assert r.returncode == 0 and r.stdout.startswith(b"\x89PNG"), r.stderr
+    assert png.is_symlink() and leftovers(tmp_path) == []
+
+
+@POSIX
+def test_directories_block_devices_and_sockets_are_refused(tmp_path, red):
+    block = scratch_node(tmp_path / "disk.json", stat.S_IFBLK, 7, 0)
+    sock_path = tmp_path / "sock.json"
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    try:
+        sock.bind(str(sock_path))
+        linkdir = tmp_path / "dir.json"
+        linkdir.symlink_to(tmp_path)
+        for out, what in ((block, "block device"), (sock_path, "socket")):
+            r = matc("compile", "-t", "json", red, "-o", out, cwd=tmp_path)
+            assert r.returncode == 2 and what in one_e900(r, out.name)
+        assert stat.S_ISBLK(os.lstat(block).st_mode) and stat.S_ISSOCK(os.lstat(sock_path).st_mode)
+    finally:
+        sock.close()
+    from matc.atomic import write_atomic
+    from matc.diagnostics import MatcError
+    with pytest.raises(MatcError, match="directory"):
+        write_atomic(str(tmp_path), b"x")
+    assert tmp_path.is_dir()
+
+
+# --------------------------------------------------------------------------- temporary files
+
+
+def test_the_temporary_file_is_ascii_obviously_matcs_and_removed_on_an_exception(tmp_path):
+    from matc.atomic import atomic_path
+    target = tmp_path / "r\udcffsum\u00e9.exr"
+    seen = []
+    with pytest.raises(RuntimeError):
+        with atomic_path(str(target)) as tmp:
+            seen.append(Path(tmp).name)
+            Path(tmp).write_bytes(b"half")
+            raise RuntimeError("boom")
+    name = seen[0]
+    assert name.isascii() and name.startswith(".r_sum_.exr.matc-tmp-") and name.endswith(".exr")
+    assert f"-{os.getpid()}-" in name
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_leftovers_of_dead_or_stale_runs_are_cleaned_and_live_ones_kept(tmp_path):
+    from matc.atomic import clean_leftovers, temp_prefix
+    from matc.limits import STALE_TEMP_SECONDS
+    target = tmp_path / "out.exr"
+    prefix = temp_prefix(target)
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True).stdout.strip()
+    names = {
+        "dead": f"{prefix}{dead}-0123abcd.exr",
+        "stale": f"{prefix}{os.getppid()}-0123abce.exr",
+        "live": f"{prefix}{os.getppid()}-0123abcf.exr",
+        "other target": f".other.exr.matc-tmp-{dead}-0123abcd.exr",
+        "not ours": f"{prefix}{dead}-notours.exr",
+    }
+    for n in names.values():
+        (tmp_path / n).write_bytes(b"x")
+    old = time.time() - STALE_TEMP_SECONDS - 60
+    os.utime(tmp_path / names["stale"], (old, old))
+    removed = clean_leftovers(tmp_path, prefix)
+    assert sorted(removed) == sorted([names["dead"], names["stale"]])
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [names["live"], names["other target"], names["not ours"]])
+
+
+# --------------------------------------------------------------------------- write errors
+
+
+@POSIX
+@pytest.mark.parametrize("command", ["lint", "compile", "import", "bake"])
+def test_a_full_disk_is_an_e900_and_leaves_no_temporary_file(tmp_path, red, command):
+    full = scratch_node(tmp_path / ("full.png" if command == "bake" else "full"), stat.S_IFCHR, 1, 7)
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    src = red
+    if command == "import":
+        src = tmp_path / "red.json"
+        matc("compile", "-t", "json", red, "-o", src, cwd=tmp_path)
+    extra = {"bake": ["--size", "8"], "lint": ["-f", "json"]}.get(command, [])    # lint: never empty
+    r = matc(command, src, "-o", full, *extra, cwd=tmp_path, env_extra={"TMPDIR": str(tmp)})
+    assert r.returncode == 2
+    line = one_e900(r, full.name)
+    assert line.startswith("matc: error: cannot write ") and "No space left on device" in line
+    assert leftovers(tmp_path, tmp) == [] and stat.S_ISCHR(os.lstat(full).st_mode)
+
+
+@pytest.mark.parametrize("command", ["lint", "compile", "import", "bake", "preview"])
+def test_an_unwritable_output_is_an_e900_not_a_bare_click_error(tmp_path, red, command):
+    src = red
+    if command == "import":
+        src = tmp_path / "red.json"
+        matc("compile", "-t", "json", red, "-o", src, cwd=tmp_path)
+    out = tmp_path / "missing" / ("o.png" if command in ("bake", "preview") else "o.txt")
+    extra = ["--size", "8"] if command in ("bake", "preview") else []
+    r = matc(command, src, "-o", out, *extra, cwd=tmp_path)
+    assert r.returncode == 2
+    line = one_e900(r, "o.")
+    assert line.startswith("matc: error: cannot write ") and "No such file or directory" in line
+    assert not r.stderr.startswith(b"Error:")
+
+
+# --------------------------------------------------------------------------- standard streams
+
+
+STDOUT_COMMANDS = {
+    "lint": "lint warned.mat",
+    "lint-json": "lint -f json red.mat",
+    "compile-json": "compile -t json red.mat",
+    "compile-bytes": "compile red.mat",
+    "compile-glsl": "compile -t glsl red.mat",
+    "import": "import red.json",
+    "fmt-stdin": "fmt - < ugly.mat",
+    "fmt-check": "fmt --check ugly.mat",
+    "fmt-diff": "fmt --diff ugly.mat",
+    "help": "--help",
+}
+
+
+@pytest.fixture
+def workdir(tmp_path, red):
+    (tmp_path / "ugly.mat").write_text(UGLY, encoding="utf-8")
+    (tmp_path / "warned.mat").write_text("material w {\n  unused = rgb(1, 0, 0)\n  output color(front: 0.5)\n}\n",
+                                         encoding="utf-8")
+    assert matc("compile", "-t", "json", "-o", tmp_path / "red.json", red, cwd=tmp_path).returncode == 0
+    return tmp_path
+
+
+@POSIX
+@pytest.mark.parametrize("name", list(STDOUT_COMMANDS))
+def test_standard_output_on_a_full_device_is_one_line_and_exit_2(workdir, name):
+    scratch_node(workdir / "full", stat.S_IFCHR, 1, 7)
+    r = shell(f"{STDOUT_COMMANDS[name]} > full", cwd=workdir)
+    assert r.returncode == 2, r.stderr
+    assert "cannot write standard output: No space left on device" in one_e900(r, "standard output")
+
+
+@POSIX
+@pytest.mark.parametrize("name", list(STDOUT_COMMANDS))
+def test_a_closed_standard_output_is_one_line_and_exit_2(workdir, name):
+    r = shell(f"{STDOUT_COMMANDS[name]} >&-", cwd=workdir)
+    assert r.returncode == 2, r.stderr
+    assert "cannot write standard output: Bad file descriptor" in one_e900(r, "standard output")
+
+
+@POSIX
+def test_a_closed_standard_output_does_not_matter_with_an_output_file(workdir):
+    r = shell("compile -t json red.mat -o out.json >&-", cwd=workdir)
+    assert r.returncode == 0 and r.stderr == b""
+    assert (workdir / "out.json").read_text(encoding="utf-8").startswith("{")
+
+
+@POSIX
+@pytest.mark.parametrize("cmd, status", [("lint red.mat", 0), ("compile -t json missing.mat", 2),
+                                         ("compile -t json red.mat -o o.json", 0),
+                                         ("bake red.mat -o o.png --size 4", 0), ("lint ugly.mat", 0),
+                                         ("fmt ugly.mat", 0)])
+def test_a_closed_standard_error_keeps_the_exit_status(workdir, cmd, status):
+    r = shell(f"{cmd} 2>&-", cwd=workdir)
+    assert r.returncode == status and r.stderr == b""
+
+
+@POSIX
+def test_a_closed_standard_input_is_a_read_error(workdir):
+    for cmd in ("compile -t json -", "lint -", "import -", "fmt -"):
+        r = shell(f"{cmd} <&-", cwd=workdir)
+        assert r.returncode == 2 and b"[E112]" in r.stderr + r.stdout, (cmd, r.stderr)   # lint: in the report
+
+
+@POSIX
+def test_a_broken_pipe_is_still_quiet(workdir):
+    env = {k: v for k, v in os.environ.items() if k != "MATC_DEBUG"}
+    env["PYTHONPATH"] = str(ROOT)
+    big = workdir / "many.mat"
+    big.write_text("".join(f"material m{i} {{ output color(front: rgb(1, 0, 0)) }}\n" for i in range(400)),
+                   encoding="utf-8")
+    full = f"{shlex.quote(sys.executable)} -m matc compile -t json many.mat | head -c 10 >/dev/null"
+    r = subprocess.run(["/bin/sh", "-c", full], cwd=workdir, capture_output=True, env=env, timeout=180)
+    assert r.returncode == 0 and r.stderr == b""
+
+
+NON_UTF8 = os.fsencode("r\udcffd.mat") if os.name == "posix" else None
+
+
+@POSIX
+@pytest.mark.parametrize("encoding", ["utf-8", "ascii", "latin-1"])
+@pytest.mark.parametrize("args", [["lint"], ["lint", "-f", "json"], ["lint", "-f", "sarif"],
+                                  ["lint", "-f", "github"], ["compile", "-t", "glsl"], ["compile", "-t", "json"],
+                                  ["fmt", "--diff"]])
+def test_names_that_are_not_utf8_in_any_stream_encoding(tmp_path, args, encoding):
+    bad = tmp_path / os.fsdecode(NON_UTF8)
+    bad.write_text("material r\u00e9d {\n  x = 1\n  output color(front: rgb(1, 0, 0)) }\n", encoding="utf-8")
+    r = matc(*args, NON_UTF8, cwd=tmp_path, env_extra={"PYTHONIOENCODING": encoding})
+    assert r.returncode in (0, 1), r.stderr
+
+
+@POSIX
+def test_bake_to_a_name_that_is_not_utf8(tmp_path, red):
+    out = os.fsencode(str(tmp_path)) + b"/\xff.exr"
+    r = matc("bake", red, "-o", out, "--size", "8", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert os.path.exists(out) and open(out, "rb").read(4) == b"\x76\x2f\x31\x01"
+    assert leftovers(tmp_path) == []
+    src = tmp_path / "red.json"
+    assert matc("compile", "-t", "json", red, "-o", src, cwd=tmp_path).returncode == 0
+    r = matc("import", src, "-o", b"\xfe.mat", cwd=tmp_path)
+    assert r.returncode == 0 and b"-> \\xfe.mat" in r.stderr, r.stderr

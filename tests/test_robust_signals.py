@@ -1,0 +1,128 @@
+"""Signals during a write: a real ``matc bake`` subprocess, big enough to be
+caught mid-write, is sent SIGTERM, SIGINT, SIGHUP or SIGKILL.  The three it
+can catch end it with 128 + the signal's number, its temporary file gone and
+the earlier output untouched; what SIGKILL leaves is removed by the next
+run that writes the same file.  Times are bounded only to catch hangs."""
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+MARBLE = ROOT / "stdlib_materials" / "marble.mat"
+POSIX = pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+TEMP = re.compile(r"^\.out\.exr\.matc-tmp-(\d+)-[0-9a-f]{8}\.exr$")
+HANG = 180      # seconds: only a hang takes this long
+
+
+def temps(d: Path) -> list[str]:
+    return [p.name for p in d.iterdir() if ".matc-tmp-" in p.name]
+
+
+def start_big_bake(tmp_path: Path) -> subprocess.Popen:
+    env = {k: v for k, v in os.environ.items() if k != "MATC_DEBUG"}
+    env["PYTHONPATH"] = str(ROOT)
+    return subprocess.Popen([sys.executable, "-m", "matc", "bake", str(MARBLE), "-o", "out.exr",
+                             "--size", "8192", "-q"], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def wait_for_temp(proc: subprocess.Popen, d: Path) -> str:
+    """The temporary file's name, once the bake is writing it."""
+    deadline = time.monotonic() + HANG
+    while time.monotonic() < deadline:
+        found = temps(d)
+        if found:
+            return found[0]
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.02)
+    proc.kill()
+    pytest.fail("the bake never started writing")
+
+
+@pytest.fixture
+def earlier(tmp_path) -> bytes:
+    data = b"an earlier output that must survive"
+    (tmp_path / "out.exr").write_bytes(data)
+    return data
+
+
+@POSIX
+@pytest.mark.parametrize("name", ["SIGTERM", "SIGINT", "SIGHUP"])
+def test_a_signal_mid_write_removes_the_temporary_file_and_exits_128_plus_n(tmp_path, earlier, name):
+    signum = getattr(signal, name)
+    proc = start_big_bake(tmp_path)
+    tmp = wait_for_temp(proc, tmp_path)
+    assert TEMP.match(tmp) and int(TEMP.match(tmp).group(1)) == proc.pid
+    proc.send_signal(signum)
+    out, err = proc.communicate(timeout=HANG)
+    assert proc.returncode == 128 + signum, err
+    assert temps(tmp_path) == []
+    assert (tmp_path / "out.exr").read_bytes() == earlier
+    assert err.decode().strip().splitlines() == [f"matc: interrupted by {name}; no output was left half-written"]
+
+
+@POSIX
+def test_a_sigkill_leftover_is_obviously_matcs_and_the_next_run_removes_it(tmp_path, earlier):
+    proc = start_big_bake(tmp_path)
+    tmp = wait_for_temp(proc, tmp_path)
+    proc.kill()
+    proc.communicate(timeout=HANG)
+    assert proc.returncode == -signal.SIGKILL
+    assert temps(tmp_path) == [tmp] and (tmp_path / "out.exr").read_bytes() == earlier
+    env = {k: v for k, v in os.environ.items() if k != "MATC_DEBUG"}
+    env["PYTHONPATH"] = str(ROOT)
+    r = subprocess.run([sys.executable, "-m", "matc", "bake", str(MARBLE), "-o", "out.exr", "--size", "8", "-q"],
+                       cwd=tmp_path, env=env, capture_output=True, timeout=HANG)
+    assert r.returncode == 0, r.stderr
+    assert temps(tmp_path) == []
+    assert (tmp_path / "out.exr").read_bytes()[:4] == b"\x76\x2f\x31\x01"
+
+
+@POSIX
+def test_in_process_a_signal_becomes_interrupted_and_the_handlers_come_back(tmp_path):
+    from matc.atomic import Interrupted, atomic_path
+    before = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGHUP)}
+    with pytest.raises(Interrupted) as caught:
+        with atomic_path(str(tmp_path / "o.bin")) as tmp:
+            Path(tmp).write_bytes(b"partial")
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)       # the handler runs long before this ends
+    assert caught.value.exit_status == 143 and caught.value.name == "SIGTERM"
+    assert list(tmp_path.iterdir()) == []
+    assert {s: signal.getsignal(s) for s in before} == before
+
+
+def test_writing_from_another_thread_installs_no_handlers(tmp_path):
+    from matc.atomic import write_atomic
+    errors = []
+
+    def work():
+        try:
+            write_atomic(str(tmp_path / "o.bin"), b"data")
+        except BaseException as e:       # noqa: BLE001 - reported below
+            errors.append(e)
+
+    t = threading.Thread(target=work)
+    t.start()
+    t.join(HANG)
+    assert errors == [] and (tmp_path / "o.bin").read_bytes() == b"data"
+
+
+@POSIX
+def test_an_ignored_signal_stays_ignored_during_a_write(tmp_path):
+    from matc.atomic import write_atomic
+    old = signal.signal(signal.SIGHUP, signal.SIG_IGN)     # as under nohup
+    try:
+        write_atomic(str(tmp_path / "o.bin"), b"data")
+        assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGHUP, old)
