@@ -344,12 +344,10 @@ def atomic_path(path, suffix: str = "", *, in_place: bool = False):
             import tempfile
             directory = Path(tempfile.gettempdir())
         prefix = temp_prefix(target)
+        tmp = None
         try:
             clean_leftovers(directory, prefix)
             tmp = _make_temp(directory, prefix, _ascii_suffix(target, suffix))
-        except OSError as e:
-            raise write_error(path, _reason(e))
-        try:
             yield tmp
             if kind == "file":
                 _take_over(tmp, st)
@@ -361,8 +359,9 @@ def atomic_path(path, suffix: str = "", *, in_place: bool = False):
                 os.unlink(tmp)
         except BaseException as e:
             _ignore_signals()
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
+            if tmp is not None:
+                with contextlib.suppress(OSError):
+                    os.unlink(tmp)
             if isinstance(e, OSError) and not isinstance(e, BrokenPipeError):
                 raise write_error(path, _reason(e)) from e
             raise

@@ -5,7 +5,8 @@ used, so ``matc lint`` never pays for the imports of ``matc bake``.
 
 Exit codes (every command): 0 success; 1 the input has errors (or, for lint,
 findings at or above --fail-on); 2 usage errors, unreadable/unwritable files
-and internal errors.
+(standard output included) and internal errors; 128 + n when signal n
+(SIGHUP, SIGINT, SIGTERM) stopped a write (see matc.atomic).
 """
 from __future__ import annotations
 

@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from ..diagnostics import MatcError, diag
+from ..display import display_path
 from .common import color_option, show
 
 
@@ -61,7 +62,7 @@ def command(files, check, show_diff, color):
             sys.stdout.writelines(difflib.unified_diff(text.splitlines(True), new.splitlines(True),
                                                        f"{name}", f"{name} (formatted)"))
         elif check:
-            click.echo(f"would reformat {name}")
+            click.echo(f"would reformat {display_path(name)}")
         else:
             try:
                 _replace(path, new.encode("utf-8"))
@@ -69,7 +70,7 @@ def command(files, check, show_diff, color):
                 show(list(e.diagnostics), color)
                 trouble = True
                 continue
-            click.echo(f"reformatted {name}", err=True)
+            click.echo(f"reformatted {display_path(name)}", err=True)
     if trouble:
         raise SystemExit(2)
     if failed or (check and changed):
