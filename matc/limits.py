@@ -44,3 +44,6 @@ MAX_NOTES_SHOWN = 10
 MAX_DIAGNOSTICS_PER_CODE = 50
 #: Longest import name (the whole quoted path); NAME_MAX is 255 on most systems.
 MAX_IMPORT_NAME_CHARS = 255
+#: A matc temporary file (".NAME.matc-tmp-PID-RANDOM.EXT") unchanged for this
+#: long is a leftover of a killed run even when its process id is in use again.
+STALE_TEMP_SECONDS = 3600

@@ -8,7 +8,8 @@ import click
 
 from ..display import display
 from ..limits import MAX_SAMPLES
-from .common import INPUT_KINDS, build_context, color_option, input_kind, show, trouble, vml_bitmaps
+from .common import (INPUT_KINDS, build_context, color_option, environment_file, guard_outputs, input_kind,
+                     option_files, show, trouble, vml_bitmaps)
 from .preview_cmd import FINITE
 
 
@@ -94,6 +95,7 @@ def command(file, out, material, label, side, size, samples, precision, fmt, eng
     width, height = _size(size)
     min_level = Severity.WARNING if quiet else Severity.NOTE
     try:
+        guard_outputs([out], [file, scene, *option_files(bitmaps), environment_file(environment)])
         from .. import context as ctxmod
         from ..scene import load_scene
         sc = load_scene(scene) if scene else None

@@ -172,6 +172,8 @@ def _read_import(real: str, name: str) -> tuple[Optional[str], list[Diagnostic]]
         data = read_file(real, MAX_TEXT_BYTES)
     except ReadError as e:
         return None, [diag("E112", str(e))]
+    from ..atomic import note_input
+    note_input(real)    # an imported file is an input of the run: never an output
     return decode_text(data, name)
 
 
