@@ -146,13 +146,13 @@ def test_fmt_still_rewrites_its_files_in_place_through_a_symlink_keeping_the_mod
 
 @POSIX
 def test_fmt_does_not_rewrite_a_fifo_in_place(tmp_path):
+    # A FIFO is not a file fmt may read (inputs are regular files), so it is
+    # refused without being opened and stays a FIFO.
     fifo = tmp_path / "in.mat"
     os.mkfifo(fifo)
-    writer = threading.Thread(target=lambda: fifo.write_text(UGLY, encoding="utf-8"))
-    writer.start()
     r = matc("fmt", fifo, cwd=tmp_path, timeout=60)
-    writer.join(10)
-    assert r.returncode == 2 and "not a regular file" in one_e900(r, "in.mat")
+    text = r.stderr.decode("utf-8", "replace")
+    assert r.returncode == 2 and "[E112]" in text and "not a regular file" in text, text
     assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
 
 
