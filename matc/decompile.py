@@ -195,6 +195,44 @@ def same_graph(a: ir.Material, b: ir.Material) -> bool:
     return True
 
 
+# --------------------------------------------------------------------------- enumerations
+
+#: What an enumeration field the protocol does not define is written as: the
+#: field's IR default, or (light, which has none) the language's light().
+_ENUM_FALLBACK = {(ir.Light, "type"): ir.LightType.DIRECT_AND_AMBIENT}
+
+
+def enum_fallback(cls, field_name: str):
+    """The member written (or read) in place of an undefined enumeration value."""
+    import dataclasses
+    got = _ENUM_FALLBACK.get((cls, field_name))
+    if got is None:
+        got = next(f.default for f in dataclasses.fields(cls) if f.name == field_name)
+    return got
+
+
+def _defined_enums(m: ir.Material, fid, f, diags: list):
+    """``f`` with every enumeration value the protocol does not define (a byte
+    stream or JSON may hold any 0..255) replaced by its fallback, each an E201:
+    the language has no word for such a value, so the source cannot keep it."""
+    if not isinstance(f, ir.Fragment):
+        return f
+    fixes = {}
+    for wf in ir.wire_fields(f):
+        v = getattr(f, wf.name)
+        if wf.kind == ir.ENUM and not isinstance(v, wf.enum):
+            new = enum_fallback(type(f), wf.name)
+            fixes[wf.name] = new
+            diags.append(diag("E201", f"material '{m.name}', fragment {fid} ({f.TYPE.name.lower()}): "
+                                      f"field '{wf.name}' is {v!r}, which the protocol does not define; "
+                                      f"written as {new.name.lower()} ({int(new)}), its default",
+                              getattr(f, "span", None) or m.span))
+    if not fixes:
+        return f
+    import dataclasses
+    return dataclasses.replace(f, **fixes)
+
+
 # --------------------------------------------------------------------------- decompiling
 
 _HINTS = {
@@ -246,7 +284,7 @@ class _Decompiler:
     def __init__(self, m: ir.Material, diags: list):
         self.m = m
         self.diags = diags
-        self.frags = dict(m.fragments)
+        self.frags = {i: _defined_enums(m, i, f, diags) for i, f in m.fragments.items()}
         self.links: dict = {}
         self.zero: set = set()
 

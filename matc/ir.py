@@ -440,6 +440,9 @@ class Material:
     fragments: Mapping[int, Fragment]
     span: Optional[Span] = None
     bindings: tuple[Binding, ...] = ()
+    #: (fragment id, field name) -> where that field's value is, for readers that
+    #: know (VML: the field's element), so a finding about one field points at it.
+    field_spans: Mapping[tuple[int, str], Span] = field(default_factory=dict, compare=False, repr=False)
 
     def outputs(self) -> list[tuple[int, Output]]:
         return [(i, f) for i, f in self.fragments.items() if isinstance(f, Output)]

@@ -22,3 +22,8 @@ MAX_BITMAP_TEXELS = 1 << 28
 MAX_IMAGE_PIXELS = 1 << 30
 #: Samples per pixel a bake may ask for.
 MAX_SAMPLES = 1024
+#: Texel values (texels x layers) the bitmap nodes of one VML file may declare
+#: together: bake and import turn them into float32 images (1 GiB at most).
+MAX_VML_BITMAP_VALUES = 1 << 28
+#: Fragment ids a VML diagnostic lists when it says which a material has.
+MAX_LISTED_IDS = 20

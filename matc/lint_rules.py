@@ -119,7 +119,7 @@ def _unused_bindings(material: Material) -> list[Diagnostic]:
     return out
 
 
-def _layer_typos(fid, frag) -> list[Diagnostic]:
+def _layer_typos(fid, frag, field_spans) -> list[Diagnostic]:
     known = GEOMETRY_LAYERS if isinstance(frag, Geometry) else BITMAP_LAYERS
     out = []
     for field in ("layer_r", "layer_g", "layer_b"):
@@ -129,7 +129,8 @@ def _layer_typos(fid, frag) -> list[Diagnostic]:
         guess = closest_name(name, known)
         if guess is not None:
             out.append(diag("W402", f"{describe(fid, frag)}: field '{field}' names layer '{name}'; did you "
-                                    f"mean '{guess}'? (layer names must match exactly)", frag.span))
+                                    f"mean '{guess}'? (layer names must match exactly)",
+                            field_spans.get((fid, field), frag.span)))
     return out
 
 
@@ -217,7 +218,7 @@ def lint_material(material: Material) -> list[Diagnostic]:
         out += _dead(material, alive)
     for fid, f in frags.items():
         if isinstance(f, (Geometry, Texture)):
-            out += _layer_typos(fid, f)
+            out += _layer_typos(fid, f, material.field_spans)
         elif isinstance(f, Blender) and f.type == BlendType.DIVIDE:
             out += _division(material, fid, f)
     out += _alternatives(material)

@@ -478,6 +478,13 @@ class _Loader:
         l2, c2 = lc(max(end, start + 1))
         return Span(self.source, l1, c1, l2, c2)
 
+    def span_of(self, ptr: str) -> Span:
+        """Where the value at ``ptr`` is in the document: the location of a
+        fragment or material that carries no "span" of its own, so that what
+        later stages find in it (E201, E206, ...) points into the JSON."""
+        start, end = self.doc.where.get(ptr, (0, 0))
+        return self.span_at(start, end)
+
     def fail(self, ptr: str, message: str, key: bool = False) -> None:
         if len(self.diags) >= MAX_ERRORS:
             return
@@ -667,7 +674,7 @@ class _Loader:
         if not isinstance(name, str):
             self.fail(f"{ptr}/name", f"expected a string, got {self._desc(name)}")
             ok = False
-        span = None
+        span = self.span_of(ptr)
         if "span" in m:
             good, span = self.span_field(m["span"], f"{ptr}/span")
             ok &= good
@@ -695,7 +702,7 @@ class _Loader:
             self.fail(ptr, f"expected a fragment object, got {self._desc(f)}")
             return None
         tname = f.get("fragment")
-        if tname not in TYPES_BY_NAME:
+        if not isinstance(tname, str) or tname not in TYPES_BY_NAME:   # a list or object is unhashable
             if "fragment" not in f:
                 self.fail(ptr, "missing key 'fragment' (the fragment type)")
             else:
@@ -720,6 +727,7 @@ class _Loader:
             else:
                 self.fail(f"{ptr}/name", f"expected a string, got {self._desc(f['name'])}")
                 ok = False
+        kwargs["span"] = self.span_of(ptr)
         if "span" in f:
             good, kwargs["span"] = self.span_field(f["span"], f"{ptr}/span")
             ok &= good

@@ -115,7 +115,9 @@ def _verify(text, materials, notes, diags, same_graph):
     """Recompile the source and compare graphs: the promise of matc import."""
     from ..frontend.loader import load_source
     loaded = load_source(text, "<imported>")
-    approximated = {d.message.split("'")[1] for d in notes if d.code == "W620" and "'" in d.message}
+    # W620 (not expressible) and E201 (an undefined enumeration value) say the
+    # source was approximated; their messages start "material 'NAME', ...".
+    approximated = {d.message.split("'")[1] for d in notes if d.code in ("W620", "E201") and "'" in d.message}
     if len(loaded.materials) != len(materials):
         diags.append(diag("E901", "internal error: the imported source does not compile back "
                                   f"({len(loaded.materials)} of {len(materials)} materials); please report this"))
@@ -148,6 +150,7 @@ def _write_bitmaps(bitmaps, folder: str, stem: str, diags: list) -> dict:
         spec.channelnames = channels
         spec.attribute("compression", "zip")
         spec.attribute("matc:source", f"VML bitmap node n{bm.node_id} {bm.name}")
+        spec.attribute("DateTime", "")      # OpenImageIO would stamp the time: two imports must agree
         try:
             with atomic_path(path, ".exr") as tmp:
                 o = oiio.ImageOutput.create(tmp)

@@ -28,7 +28,9 @@ from typing import Optional
 
 from .. import ir
 from ..diagnostics import Diagnostic, Note, diag
+from ..display import display
 from ..ir import Span
+from ..limits import MAX_BITMAP_TEXELS, MAX_LISTED_IDS, MAX_VML_BITMAP_VALUES
 
 # --------------------------------------------------------------------------- a small DOM
 
@@ -42,7 +44,8 @@ class Element:
     children: list = field(default_factory=list)
     parts: list = field(default_factory=list)   # character data
     closed: bool = False
-    text_line: int = 0            # where the character data starts
+    text_line: int = 0            # where the character data starts (line, 1-based column)
+    text_col: int = 0
     end_line: int = 0             # the line of the end tag
 
     @property
@@ -92,13 +95,15 @@ def _parse_xml(data: bytes, file: str, diags: list) -> tuple[Optional[Element], 
         if stack:
             el = stack[-1]
             if not el.parts:
-                el.text_line = p.CurrentLineNumber
+                el.text_line, el.text_col = p.CurrentLineNumber, p.CurrentColumnNumber + 1
             el.parts.append(text)
 
     p.StartElementHandler = start
     p.EndElementHandler = end
     p.CharacterDataHandler = chars
-    p.buffer_text = True
+    # Unbuffered: with buffering, expat reports the position of the event that
+    # flushes the text (the end tag), not where the text starts.
+    p.buffer_text = False
     try:
         p.Parse(data, True)
     except expat.ExpatError as e:
@@ -137,16 +142,48 @@ TILE = 8
 
 @dataclass(frozen=True)
 class BitmapLayer:
+    """One layer, as the tiles the file gives (a tile it does not give reads
+    as 0): memory follows what the file holds, not the size it declares."""
     name: str
     type: str                 # uint1, uint8, uint16, real32, real64
-    values: tuple             # width*height*depth floats, index x + width*(y + height*z)
+    width: int
+    height: int
+    depth: int
+    tiles: dict               # (tile_x, tile_y, tile_z) -> TILE*TILE floats, row by row
     scale: Optional[float]    # integer layers: the type's maximum; None for real layers
     span: Optional[Span] = None
+
+    @property
+    def values(self) -> tuple:
+        """width*height*depth floats, index x + width*(y + height*z)."""
+        w, h = self.width, self.height
+        out = [0.0] * (w * h * self.depth)
+        for (x0, y0, z), v in self._placed():
+            for j, row in enumerate(v):
+                base = x0 + w * (y0 + j + h * z)
+                out[base:base + len(row)] = row
+        return tuple(out)
+
+    def _placed(self):
+        """((x0, y0, z), rows) for each tile, cut to the bitmap's edges."""
+        for (tx, ty, tz), vals in self.tiles.items():
+            x0, y0 = tx * TILE, ty * TILE
+            cols, rows = min(TILE, self.width - x0), min(TILE, self.height - y0)
+            yield (x0, y0, tz), [vals[j * TILE:j * TILE + cols] for j in range(rows)]
 
     def normalised(self) -> tuple:
         """Values as a texture lookup sees them: integer layers divided by
         the type's maximum, as the published text says for integer layers."""
         return self.values if self.scale is None else tuple(v / self.scale for v in self.values)
+
+    def fill(self, out, z: int) -> None:
+        """Write slice ``z``, normalised, into the (height, width) array ``out``."""
+        import numpy as np
+        for (x0, y0, tz), rows in self._placed():
+            if tz == z and rows and rows[0]:
+                block = np.asarray(rows, dtype=np.float64)
+                out[y0:y0 + block.shape[0], x0:x0 + block.shape[1]] = (
+                    block if self.scale is None else block / self.scale)
 
 
 @dataclass(frozen=True)
@@ -169,14 +206,18 @@ class Bitmap:
         import numpy as np
         conv = self.CHANNELS
         order = sorted(self.layers, key=lambda n: list(conv).index(n) if n in conv else len(conv))
-        px = np.stack([self.as_array(n)[z] for n in order], axis=-1).astype(np.float32)
+        px = np.zeros((self.height, self.width, len(order)), dtype=np.float32)
+        for k, n in enumerate(order):
+            self.layers[n].fill(px[:, :, k], z)
         return px, tuple(conv.get(n, n) for n in order)
 
     def as_array(self, layer: str):
         """One layer, normalised, as a float64 array of shape (depth, height, width)."""
         import numpy as np
-        lay = self.layers[layer]
-        return np.asarray(lay.normalised(), dtype=np.float64).reshape(self.depth, self.height, self.width)
+        out = np.zeros((self.depth, self.height, self.width), dtype=np.float64)
+        for z in range(self.depth):
+            self.layers[layer].fill(out[z], z)
+        return out
 
 
 # --------------------------------------------------------------------------- results
@@ -263,7 +304,23 @@ def read_real(text: str) -> tuple[Optional[float], Optional[str]]:
 
 
 def _short(t: str) -> str:
-    return t if len(t) <= 30 else t[:27] + "..."
+    return display(t if len(t) <= 30 else t[:27] + "...")
+
+
+def _listed(words) -> str:
+    """Words joined with commas, at most MAX_LISTED_IDS of them (a message
+    repeated for each of n fragments must not list all n)."""
+    words = list(words)
+    if not words:
+        return "none"
+    more = len(words) - MAX_LISTED_IDS
+    return ", ".join(words[:MAX_LISTED_IDS]) + (f" and {more} more" if more > 0 else "")
+
+
+def _id_number(text: str) -> Optional[int]:
+    """The number of an id such as f3 or n4 (or a bare 3); None if it is none."""
+    m = _ID.match(text)
+    return int(m.group(1)) if m else None
 
 
 # --------------------------------------------------------------------------- fragment table
@@ -336,17 +393,22 @@ _SPLIT_VEC3 = {("fragment-color", "color"): ("red", "green", "blue"),
                ("fragment-clamp", "color"): ("red", "green", "blue"),
                ("fragment-volume", "color"): ("col_r", "col_g", "col_b")}
 # Element names seen in other writers for the same field.
+# The Uni-Verse saver writes a clamp's limit as <col>.
 _FIELD_ALIASES = {("fragment-texture", "control"): "mapping", ("fragment-output", "type"): "label",
-                  ("fragment-volume", "col"): "color", ("fragment-clamp", "limit"): "color"}
+                  ("fragment-volume", "col"): "color", ("fragment-clamp", "limit"): "color",
+                  ("fragment-clamp", "col"): "color"}
 
-# Fields the IR gives no default: the language's defaults (light() is direct
-# and ambient), black for colours.
-_NO_IR_DEFAULT = {ir.Color: {"red": 0.0, "green": 0.0, "blue": 0.0},
-                  ir.Light: {"type": ir.LightType.DIRECT_AND_AMBIENT}}
+# Defaults for fields a VML fragment leaves out, where the IR has none (the
+# language's: light() is direct and ambient; black for colours) or VML's differs:
+# a texture without <filtered> is unfiltered, as the reference loader leaves it
+# (the published schema has no <filtered> element at all).
+_VML_DEFAULTS = {ir.Color: {"red": 0.0, "green": 0.0, "blue": 0.0},
+                 ir.Light: {"type": ir.LightType.DIRECT_AND_AMBIENT},
+                 ir.Texture: {"filtered": False}}
 
 _KNOWN_NODES = ("node-object", "node-geometry", "node-material", "node-bitmap", "node-curve",
                 "node-text", "node-audio")
-_ID = re.compile(r"[a-z](\d+)\Z")
+_ID = re.compile(r"[a-z]?([0-9]{1,12})\Z")   # f3, n4, or a bare 3; longer numbers fit no id
 _BOOL = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}
 
 
@@ -360,9 +422,18 @@ class _Reader:
         return el.span(self.file)
 
     def text_span(self, el: Element) -> Span:
-        line = el.text_line or el.line
-        return Span(self.file, line, el.col if line == el.line else 1, line,
-                    (el.col if line == el.line else 1) + max(1, len(el.text.strip())))
+        """Where the element's value is: its first non-blank character to the
+        end of the value's first line (the start tag for an empty element)."""
+        text = el.text
+        value = text.lstrip()
+        if not el.text_line or not value:
+            return self.sp(el)
+        lead = text[:len(text) - len(value)]
+        newlines = lead.count("\n")
+        line = el.text_line + newlines
+        col = el.text_col + len(lead) if not newlines else len(lead) - lead.rfind("\n")
+        first = value.split("\n", 1)[0].rstrip()
+        return Span(self.file, line, col, line, col + max(1, len(first)))
 
     def warn(self, code, msg, el, notes=()):
         self.diags.append(diag(code, msg, self.sp(el) if isinstance(el, Element) else el, notes))
@@ -371,40 +442,66 @@ class _Reader:
     def read(self, root: Element):
         if root.tag != "vml":
             self.warn("W604", f"the document element is <{root.tag}>, not <vml>; reading its nodes anyway", root)
-        nodes = [c for c in root.children if c.closed]
-        node_ids: dict[str, Element] = {}
-        for n in nodes:
-            nid = n.attrs.get("id")
-            if n.tag not in _KNOWN_NODES:
-                self.warn("W604", f"unknown element <{n.tag}> ignored (VML nodes are "
+        nodes = []
+        for n in (c for c in root.children if c.closed):
+            if n.tag in _KNOWN_NODES:
+                nodes.append(n)
+            else:
+                self.warn("W604", f"unknown element <{display(n.tag)}> ignored (VML nodes are "
                                   f"{', '.join(t for t in _KNOWN_NODES)})" + _hint(n.tag, _KNOWN_NODES), n)
-                continue
-            if nid is not None and nid in node_ids:
-                self.warn("W607", f"node id '{nid}' is used twice; the later node replaces the earlier", n,
-                          [Note("first used here", self.sp(node_ids[nid]))])
-            if nid is not None:
-                node_ids[nid] = n
-        self.nodes = node_ids
+        # Ids are per kind of node: real files give a material node and a bitmap
+        # node the same id, and the reference loader keeps both.
+        self.nodes = self._last_of_each(
+            (((n.tag, n.attrs["id"]), n) for n in nodes if "id" in n.attrs),
+            lambda k, count: f"{k[0]} id '{display(k[1])}' is used by {count} nodes; the last one "
+                             "replaces the others, as on a Verse server")
+        self.node_numbers = self._numbers_by_kind()
         # Bitmaps first, so that texture fragments can be checked against their layers.
+        self.bitmap_values = 0
         for n in nodes:
-            if n.tag == "node-bitmap" and node_ids.get(n.attrs.get("id")) is n:
+            if n.tag == "node-bitmap" and self._used(n):
                 self.bitmap(n)
         self.geometry_layers = self._geometry_layers_by_material(nodes)
-        names: dict[str, Element] = {}
-        mats = [n for n in nodes if n.tag == "node-material" and node_ids.get(n.attrs.get("id"), n) is n]
+        mats = [n for n in nodes if n.tag == "node-material" and self._used(n)]
+        named: list = []
         for n in mats:
             m = self.material(n)
             if m is None:
                 continue
-            if m.name in names:
-                self.warn("W607", f"two material nodes are named '{m.name}'", n,
-                          [Note("the first is here", self.sp(names[m.name]))])
-            names.setdefault(m.name, n)
+            named.append((m.name, n))
             self.res.materials.append(m)
             self.res.origins.append(Origin(n.attrs.get("id", ""), n.attrs.get("name", ""), n.line,
                                            n.end_line or n.line))
+        self._last_of_each(named, lambda name, count: f"{count} material nodes are named "
+                                                      f"'{display(name)}'")
         if not mats:
             self.warn("W612", f"{self.file} has no material node", root)
+
+    def _used(self, n: Element) -> bool:
+        """Whether node ``n`` is the one its id stands for (not replaced by a later one)."""
+        return "id" not in n.attrs or self.nodes.get((n.tag, n.attrs["id"])) is n
+
+    def _numbers_by_kind(self) -> dict:
+        """node kind -> the numbers of its ids (n4 and b4 both name bitmap 4)."""
+        out: dict = {}
+        for (tag, nid) in self.nodes:
+            v = _id_number(nid)
+            if v is not None:
+                out.setdefault(tag, set()).add(v)
+        return out
+
+    def _last_of_each(self, keyed, message) -> dict:
+        """key -> the last element given for it, from (key, element) pairs in
+        file order, with one W607 per key given more than once (one finding
+        per repeated key, however often it repeats: a file that repeats an id
+        1,000 times gets one diagnostic, not 999)."""
+        groups: dict = {}
+        for k, el in keyed:
+            groups.setdefault(k, []).append(el)
+        for k, els in groups.items():
+            if len(els) > 1:
+                self.warn("W607", message(k, len(els)), els[-1], [Note("first given here", self.sp(els[0]))])
+        return {k: els[-1] for k, els in groups.items()}
 
     def _geometry_layers_by_material(self, nodes) -> dict:
         """material node id -> {layer names} of the geometry of every object that
@@ -420,13 +517,11 @@ class _Reader:
             for ln in links.children:
                 if ln.tag != "link":
                     continue
-                target = self.nodes.get(ln.attrs.get("node", ""))
-                if target is None:
-                    continue
-                if target.tag == "node-geometry":
-                    geos.append(target)
-                elif target.tag == "node-material":
-                    mats.append(target.attrs.get("id"))
+                target = ln.attrs.get("node", "")
+                if ("node-geometry", target) in self.nodes:
+                    geos.append(self.nodes[("node-geometry", target)])
+                if ("node-material", target) in self.nodes:
+                    mats.append(target)
             layers, where = set(), []
             for g in geos:
                 lay = g.find("layers")
@@ -444,12 +539,8 @@ class _Reader:
         t = text.strip()
         if t == "" or t.lower() == "none":
             return None
-        m = _ID.match(t)
-        if m:
-            v = int(m.group(1))
-        elif t.isdigit():
-            v = int(t)
-        else:
+        v = _id_number(t)
+        if v is None:
             self.warn("E601", f"{what} '{_short(t)}' is not a node id such as n4; read as no node", self.text_span(el))
             return None
         if v >= ir.NO_NODE:
@@ -467,53 +558,49 @@ class _Reader:
         frag_el = n.find("fragments")
         for c in n.children:
             if c.tag not in ("fragments", "tags"):
-                self.warn("W604", f"unknown element <{c.tag}> in material node ignored", c)
+                self.warn("W604", f"unknown element <{display(c.tag)}> in material node ignored", c)
         span = self.sp(n)
-        if frag_el is None:
-            self.warn("W605", f"material node {nid or name!r} has no <fragments>; it is empty", n)
-            return ir.Material(name, {}, span)
-        frags: dict[int, ir.Fragment] = {}
-        where: dict[int, Element] = {}
-        pending: list[tuple[Element, int]] = []
+        if frag_el is None or not frag_el.children:
+            # What a tool saves for a material node just created: nothing to
+            # compile, and no reason to stop the file's other materials.
+            self.warn("W605", f"material node {display(nid or name)!r} has no fragments (a newly created node "
+                              "has none); it is skipped: without an output it draws nothing", n)
+            return None
+        keyed = []
         for el in frag_el.children:
             if el.tag not in _TABLE:
-                self.warn("W604", f"unknown fragment element <{el.tag}> ignored" + _hint(el.tag, _TABLE), el)
+                self.warn("W604", f"unknown fragment element <{display(el.tag)}> ignored" + _hint(el.tag, _TABLE), el)
                 continue
             fid = self.frag_id(el)
-            if fid is None:
-                continue
-            if fid in where:
-                self.warn("W607", f"fragment id f{fid} is used twice in material '{name}'; the later "
-                                  "fragment replaces the earlier, as on a Verse server", el,
-                          [Note("the replaced fragment", self.sp(where[fid]))])
-                del frags[fid]
-            where[fid] = el
-            frags[fid] = None   # placeholder: keeps file order
-            pending.append((el, fid))
-        self.ids = set(where)
+            if fid is not None:
+                keyed.append((fid, el))
+        last = self._last_of_each(keyed, lambda fid, count: f"fragment id f{fid} is used by {count} fragments "
+                                                            f"in material '{display(name)}'; the last one "
+                                                            "replaces the others, as on a Verse server")
+        self.ids = set(last)
+        self.ids_text = _listed(f"f{i}" for i in sorted(self.ids))
         self.mat_name = name
         self.mat_id = nid
-        for el, fid in pending:
-            if where[fid] is el:
+        self.field_spans: dict = {}
+        frags: dict[int, ir.Fragment] = {}
+        for fid, el in keyed:               # file order of the fragments kept
+            if last[fid] is el:
+                self.fid = fid
                 frags[fid] = self.fragment(el)
-        # Fragments without an id attribute get fresh ids after the largest one.
-        return ir.Material(name, {i: f for i, f in frags.items() if f is not None}, span)
+        return ir.Material(name, frags, span, field_spans=self.field_spans)
 
     def frag_id(self, el: Element) -> Optional[int]:
         raw = el.attrs.get("id")
         if raw is None:
             self.warn("E608", f"<{el.tag}> has no id attribute; it is skipped", el)
             return None
-        m = _ID.match(raw.strip())
-        if m is None and raw.strip().isdigit():
-            m = re.match(r"(\d+)\Z", raw.strip())
-        if m is None:
+        v = _id_number(raw.strip())
+        if v is None:
             self.warn("E608", f"fragment id '{_short(raw)}' is not a letter followed by digits (such as f3); "
                               "the fragment is skipped", el)
             return None
-        v = int(m.group(1))
         if v > ir.MAX_FRAGMENTS:
-            self.warn("E608", f"fragment id {raw} is above {ir.MAX_FRAGMENTS}, the largest 16-bit "
+            self.warn("E608", f"fragment id {display(raw)} is above {ir.MAX_FRAGMENTS}, the largest 16-bit "
                               "fragment id; the fragment is skipped", el)
             return None
         return v
@@ -524,6 +611,7 @@ class _Reader:
         values: dict = {}
         seen: dict[str, Element] = {}
         split: dict[str, float] = {}
+        keyed = []
         for c in el.children:
             key = _FIELD_ALIASES.get((el.tag, c.tag), c.tag)
             chan = self._split_channel(el.tag, c.tag)
@@ -536,14 +624,18 @@ class _Reader:
             spec = by_elem.get(key)
             if spec is None:
                 allowed = [s.element for s in specs]
-                self.warn("W604", f"<{el.tag}> has no field <{c.tag}>; ignored"
+                self.warn("W604", f"<{el.tag}> has no field <{display(c.tag)}>; ignored"
                           + (_hint(c.tag, allowed) or (f" (its fields: {', '.join(allowed)})" if allowed else "")), c)
                 continue
-            if key in seen:
-                self.warn("W607", f"<{c.tag}> is given twice in {el.tag}; the later one is used", c,
-                          [Note("first given here", self.sp(seen[key]))])
-            seen[key] = c
-            self.field(el, spec, c, values)
+            keyed.append((key, c))
+        last = self._last_of_each(keyed, lambda key, count: f"<{key}> is given {count} times in {el.tag}; "
+                                                            "the last one is used")
+        for key, c in keyed:
+            if last[key] is c:
+                seen[key] = c
+                self.field(el, by_elem[key], c, values)
+                for f in by_elem[key].fields:
+                    self.field_spans[(self.fid, f)] = self.text_span(c)
         if split:
             vec = next((s for s in specs if s.kind == "vec3"), None)
             if vec is not None and vec.element not in seen:
@@ -556,9 +648,9 @@ class _Reader:
         for s in specs:
             if s.element not in seen and s.required:
                 default = self.default(cls, s)
-                self.warn("W605", f"{el.tag} {el.attrs.get('id', '')} has no <{s.element}>; "
+                self.warn("W605", f"{el.tag} {display(el.attrs.get('id', ''))} has no <{s.element}>; "
                                   f"using the default {default}", el)
-        for f, v in _NO_IR_DEFAULT.get(cls, {}).items():
+        for f, v in _VML_DEFAULTS.get(cls, {}).items():
             values.setdefault(f, v)
         frag = cls(**values, span=self.sp(el))
         self.check_layers(el, frag)
@@ -575,9 +667,8 @@ class _Reader:
         fs = {f.name: f for f in dataclasses.fields(cls)}
         vals = []
         for name in s.fields:
-            f = fs[name]
-            d = f.default if f.default is not dataclasses.MISSING else _NO_IR_DEFAULT[cls][name]
-            vals.append(d)
+            vml = _VML_DEFAULTS.get(cls, {})
+            vals.append(vml[name] if name in vml else fs[name].default)
         if s.kind == "enum":
             return vals[0].name.lower()
         if s.kind == "vec3":
@@ -607,7 +698,7 @@ class _Reader:
             if vec is not None:
                 values["matrix"] = tuple(vec)
         elif k == "enum":
-            v = self.enum(c, s.enum, what)
+            v = self.enum(c, s.enum, what, self.default(_TABLE[frag_el.tag][0], s))
             if v is not None:
                 values[s.fields[0]] = v
         elif k == "bool":
@@ -626,7 +717,8 @@ class _Reader:
         elif k == "node":
             v = self.node_id(c.text, c, what)
             values[s.fields[0]] = ir.NO_NODE if v is None else v
-            if v is not None and f"n{v}" not in self.nodes:
+            kinds = ("node-bitmap",) if s.fields[0] == "bitmap" else _KNOWN_NODES
+            if v is not None and not any(v in self.node_numbers.get(k, ()) for k in kinds):
                 self.warn("W611", f"{what} names node n{v}, which is not in this file "
                                   "(it may exist on the server)", self.text_span(c))
         elif k == "ref":
@@ -667,7 +759,10 @@ class _Reader:
                       + f"; read as {' '.join(repr(v) for v in out)}", self.text_span(c))
         return out
 
-    def enum(self, c: Element, kind: str, what: str):
+    def enum(self, c: Element, kind: str, what: str, default: str):
+        """The member ``c`` names; a number the protocol does not define but a
+        byte can hold, as a plain int (the validator reports it, E201, as for
+        bytes and JSON); None (the default, E603) for anything else."""
         enum = ir.ENUMS[kind]
         t = c.text.strip()
         word = t.upper()
@@ -685,31 +780,29 @@ class _Reader:
             self.warn("W602", f"{what} '{t}' is the published text's name; read as {v.name.lower()}",
                       self.text_span(c))
             return v
-        if t.isdigit() and int(t) in {int(m) for m in enum}:
-            return enum(int(t))
+        if t.isascii() and t.isdigit() and len(t) <= 3 and int(t) <= 255:
+            n = int(t)
+            return enum(n) if n in {int(m) for m in enum} else n
         names = [f"VN_M_{_ENUM_PREFIX[kind]}_{m.name}" for m in enum]
         self.warn("E603", f"{what} '{_short(t)}' is not one of {', '.join(names)}; using "
-                          f"{names[0]}" + _hint(t, names), self.text_span(c))
+                          f"the default, {default}" + _hint(t, names), self.text_span(c))
         return None
 
     def ref(self, c: Element, what: str) -> ir.Ref:
         t = c.text.strip()
         if t == "" or t.lower() == "none":
             return None
-        m = _ID.match(t)
-        if m is None and t.isdigit():
-            m = re.match(r"(\d+)\Z", t)
-        if m is None:
+        v = _id_number(t)
+        if v is None:
             self.warn("E601", f"{what} '{_short(t)}' is not a fragment id such as f3; read as no link",
                       self.text_span(c))
             return None
-        v = int(m.group(1))
         if v == 0xFFFF:
             return None
         if v not in self.ids:
-            have = ", ".join(f"f{i}" for i in sorted(self.ids)) or "none"
-            self.warn("W606", f"{what} names {t}, which is no fragment of material '{self.mat_name}' "
-                              f"(it has {have}); read as no link", self.text_span(c))
+            self.warn("W606", f"{what} names {_short(t)}, which is no fragment of material "
+                              f"'{display(self.mat_name)}' (it has {self.ids_text}); read as no link",
+                      self.text_span(c))
             return None
         return v
 
@@ -761,57 +854,81 @@ class _Reader:
     # ------------------------------------------------------------------ bitmaps
     def bitmap(self, n: Element):
         nid_text = n.attrs.get("id", "")
-        m = _ID.match(nid_text)
-        if m is None:
+        nid = _id_number(nid_text)
+        if nid is None:
             self.warn("E608", f"bitmap node id '{_short(nid_text)}' is not a letter followed by digits; "
                               "the bitmap is skipped", n)
             return
-        nid = int(m.group(1))
         dims_el = n.find("dimensions")
         dims = self.reals(dims_el, "<dimensions>", 3) if dims_el is not None else None
         if dims is None or any(d != int(d) or d < 0 or d > 65535 for d in dims):
-            self.warn("E601", f"bitmap node {nid_text} has no usable <dimensions> (three sizes, "
+            self.warn("E601", f"bitmap node {_short(nid_text)} has no usable <dimensions> (three sizes, "
                               "width height depth); the bitmap is skipped", dims_el or n)
             return
         w, h, d = (int(x) for x in dims)
         d = max(d, 1)
-        layers = {}
         lay_el = n.find("layers")
+        elements = []
         for lay in (lay_el.children if lay_el is not None else []):
-            if lay.tag not in _LAYER_TYPES:
-                self.warn("W604", f"unknown bitmap layer element <{lay.tag}> ignored"
+            if lay.tag in _LAYER_TYPES:
+                elements.append((lay.attrs.get("name", ""), lay))
+            else:
+                self.warn("W604", f"unknown bitmap layer element <{display(lay.tag)}> ignored"
                           + _hint(lay.tag, _LAYER_TYPES), lay)
-                continue
-            lname = lay.attrs.get("name", "")
-            ltype, scale = _LAYER_TYPES[lay.tag]
-            values = [0.0] * (w * h * d)
-            tiles = lay.find("tiles")
-            covered = 0
-            for t in (tiles.children if tiles is not None else []):
-                if t.tag != "tile":
-                    continue
-                try:
-                    tx, ty, tz = (int(t.attrs.get(k, "")) for k in ("tile_x", "tile_y", "tile_z"))
-                except ValueError:
-                    self.warn("E601", "<tile> needs integer tile_x, tile_y and tile_z; the tile is skipped", t)
-                    continue
-                vals = self.reals(t, f"<tile> of layer '{lname}'", TILE * TILE)
-                if vals is None:
-                    continue
-                for j in range(TILE):
-                    for i in range(TILE):
-                        x, y = tx * TILE + i, ty * TILE + j
-                        if x < w and y < h and 0 <= tz < d:
-                            values[x + w * (y + h * tz)] = vals[j * TILE + i]
-                covered += 1
-            need = -(-w // TILE) * -(-h // TILE) * d
-            if covered < need:
-                self.warn("W605", f"bitmap layer '{lname}' has {covered} of its {need} tiles; the rest read as 0",
-                          lay)
-            if lname in layers:
-                self.warn("W607", f"bitmap node {nid_text} has two layers named '{lname}'; the later is used", lay)
-            layers[lname] = BitmapLayer(lname, ltype, tuple(values), scale, self.sp(lay))
+        last = self._last_of_each(elements, lambda name, count: f"bitmap node {_short(nid_text)} has {count} "
+                                                                f"layers named '{display(name)}'; the last is used")
+        if not self._fits(nid_text, w, h, d, len(last), dims_el):
+            return
+        layers = {}
+        for lname, lay in elements:
+            if last[lname] is lay:
+                layers[lname] = self.bitmap_layer(lay, lname, w, h, d)
         self.res.bitmaps[nid] = Bitmap(nid, n.attrs.get("name", ""), w, h, d, layers, self.sp(n))
+
+    def _fits(self, nid_text, w, h, d, n_layers, dims_el) -> bool:
+        """Whether a bitmap of w x h x d texels and n_layers layers is within
+        the limits (checked before anything is allocated: a 190-byte file may
+        declare 65535^3 texels)."""
+        texels = w * h * d
+        if texels > MAX_BITMAP_TEXELS:
+            self.warn("E601", f"bitmap node {_short(nid_text)} declares {w} x {h} x {d} = {texels} texels, "
+                              f"more than the {MAX_BITMAP_TEXELS} matc reads; the bitmap is skipped",
+                      self.text_span(dims_el))
+            return False
+        if self.bitmap_values + texels * n_layers > MAX_VML_BITMAP_VALUES:
+            self.warn("E601", f"bitmap node {_short(nid_text)} would take the file's bitmaps past "
+                              f"{MAX_VML_BITMAP_VALUES} texel values (texels x layers, all bitmap nodes "
+                              "together); the bitmap is skipped", self.text_span(dims_el))
+            return False
+        self.bitmap_values += texels * n_layers
+        return True
+
+    def bitmap_layer(self, lay: Element, lname: str, w: int, h: int, d: int) -> BitmapLayer:
+        ltype, scale = _LAYER_TYPES[lay.tag]
+        tiles_el = lay.find("tiles")
+        tiles: dict = {}
+        for t in (tiles_el.children if tiles_el is not None else []):
+            if t.tag != "tile":
+                continue
+            try:
+                at = tuple(int(t.attrs.get(k, "")) for k in ("tile_x", "tile_y", "tile_z"))
+            except ValueError:
+                self.warn("E601", "<tile> needs integer tile_x, tile_y and tile_z; the tile is skipped", t)
+                continue
+            vals = self.reals(t, f"<tile> of layer '{display(lname)}'", TILE * TILE)
+            if vals is None:
+                continue
+            tx, ty, tz = at
+            if 0 <= tx * TILE < w and 0 <= ty * TILE < h and 0 <= tz < d:
+                tiles[at] = tuple(vals)       # a tile given again replaces the earlier
+            else:
+                self.warn("W605", f"<tile> {tx} {ty} {tz} of layer '{display(lname)}' lies outside the "
+                                  f"{w} x {h} x {d} bitmap; ignored", t)
+        need = -(-w // TILE) * -(-h // TILE) * d
+        if len(tiles) < need:
+            self.warn("W605", f"bitmap layer '{display(lname)}' has {len(tiles)} of its {need} tiles; "
+                              "the rest read as 0", lay)
+        return BitmapLayer(lname, ltype, w, h, d, tiles, scale, self.sp(lay))
 
 
 def _hint(word: str, candidates) -> str:
