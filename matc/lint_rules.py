@@ -203,7 +203,8 @@ def _outputs(material: Material) -> list[Diagnostic]:
             if earlier:
                 out.append(diag("W407", f"a second '{label}' output; renderers use only the last, so the "
                                         f"earlier one is ignored", f.span,
-                                [Note(f"the earlier '{label}' output is here", ef.span) for _, ef in earlier]))
+                                # only the one before: n outputs must not make n^2 notes
+                                [Note(f"the earlier '{label}' output is here", earlier[-1][1].span)]))
             earlier.append((fid, f))
     return out
 
