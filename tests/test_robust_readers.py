@@ -9,7 +9,7 @@ of its own."""
 from __future__ import annotations
 
 import copy
-import dataclasses
+import functools
 import json
 import re
 import struct
@@ -218,10 +218,14 @@ def _with(doc, path, text: str) -> str:
     return json.dumps(d, indent=1).replace(json.dumps(_HOLE), text)
 
 
-def _schema_valid(text: str) -> bool:
+@functools.lru_cache(maxsize=None)
+def _validator():
     import jsonschema
-    validator = jsonschema.Draft202012Validator(json.loads(SCHEMA_PATH.read_text()))
-    return validator.is_valid(json.loads(text))
+    return jsonschema.Draft202012Validator(json.loads(SCHEMA_PATH.read_text()))
+
+
+def _schema_valid(text: str) -> bool:
+    return _validator().is_valid(json.loads(text))
 
 
 def _check_json(text: str):
