@@ -47,3 +47,8 @@ MAX_IMPORT_NAME_CHARS = 255
 #: A matc temporary file (".NAME.matc-tmp-PID-RANDOM.EXT") unchanged for this
 #: long is a leftover of a killed run even when its process id is in use again.
 STALE_TEMP_SECONDS = 3600
+#: Texel values (texels x layers) the bitmap nodes of one VML file may declare
+#: together: bake and import turn them into float32 images (1 GiB at most).
+MAX_VML_BITMAP_VALUES = 1 << 28
+#: Fragment ids a VML diagnostic lists when it says which a material has.
+MAX_LISTED_IDS = 20
