@@ -1,0 +1,971 @@
+"""Fuzz every reader and command of matc, in-process, and check the promises
+every run must keep (README "Exit status"; issue 8):
+
+- no exception escapes ``matc.cli.main`` but SystemExit, and the status is 0, 1 or 2;
+- no ``internal error``, no traceback, no MemoryError (the worker runs under
+  RLIMIT_AS, --memory-gib, default 4);
+- bounded output: stdout + stderr + output files <= 64 KiB + 32 x input bytes
+  (tests/robust_support.py says why);
+- no raw control character (ESC, BEL, C1...) on stderr, nor on stdout where
+  it is text; no value of the process environment in any output;
+- bounded time: a case that runs past --timeout seconds (default 10) is a hang;
+- no file touched in the scratch directory but the requested outputs.
+
+    python bench/fuzz_all.py --count 100000 --seed 1
+    python bench/fuzz_all.py --reader mat --budget 60 --failures /tmp/fuzz-failures
+    python bench/fuzz_all.py --reader bytes --case 1234          # replay one case, verbosely
+
+Readers: bytes (protocol streams), json (matc JSON), vml, mat (.mat source),
+scene (scene files), cli (command lines).  Each case is generated from
+(seed, reader, index) alone, so a failure is replayed with --case.  Cases run
+in one worker process per reader (fork); the parent kills a worker whose case
+runs past the timeout and goes on with the next case.  A failing input is
+written under --failures (with the command line, and a minimised input when a
+few hundred reruns find one), to be turned into a regression test.
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import multiprocessing
+import os
+import random
+import re
+import shutil
+import sys
+import tempfile
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
+
+import robust_support as rs  # noqa: E402
+
+READERS = ("bytes", "json", "vml", "mat", "scene", "cli")
+SECRET = "MATC_FUZZ_SECRET_7c1e9f"     # put in the environment; must never be printed
+
+# --------------------------------------------------------------------------- seeds
+
+
+def _golden_streams() -> list[list[list[str]]]:
+    """tests/golden/wire/*.hex as commands of hex fields (one command a line)."""
+    streams = []
+    for p in sorted((ROOT / "tests/golden/wire").glob("*.hex")):
+        cmds = []
+        for line in p.read_text().splitlines():
+            line = line.split("#", 1)[0].replace("|", " ").split()
+            if line:
+                cmds.append(line)
+        if cmds:
+            streams.append(cmds)
+    return streams
+
+
+def _texts(pattern_dirs) -> list[str]:
+    out = []
+    for d, glob in pattern_dirs:
+        out += [p.read_text(encoding="utf-8", errors="replace") for p in sorted(Path(d).glob(glob))]
+    return out
+
+
+@dataclass
+class Seeds:
+    streams: list
+    json_docs: list
+    vml: list
+    mat: list
+
+
+def load_seeds() -> Seeds:
+    mat = _texts([(ROOT / "stdlib_materials", "*.mat"), (ROOT / "tests/golden/glsl", "*.mat"),
+                  (ROOT / "tests/golden/import", "*.mat")]) or [rs.GOOD_MAT]
+    docs = [json.loads(t) for t in _texts([(ROOT / "tests/golden/json", "*.json")])]
+    vml = _texts([(Path("/work/shared/vml"), "*.vml"), (ROOT / "tests/fixtures", "**/*.vml"),
+                  (ROOT.parent.parent / "shared/vml", "*.vml")]) or [_MINI_VML]
+    return Seeds(_golden_streams() or [["44 00000005 0001 00 " + "0" * 48]], docs or [{}], vml, mat)
+
+
+_MINI_VML = """<?xml version="1.0"?>
+<vml version="1.0">
+<node-material id="n1" name="m">
+  <fragments>
+    <fragment-output id="f0"><label>color</label><front>f1</front></fragment-output>
+    <fragment-color id="f1"><color>0.5 0.5 0.5</color></fragment-color>
+  </fragments>
+</node-material>
+<node-bitmap id="n4" name="b"><dimensions>2 2 1</dimensions>
+  <layers><layer-uint8 name="col_r">0 64 128 255</layer-uint8></layers></node-bitmap>
+</vml>
+"""
+
+SCENE_MAT = '''material m {
+  g = geometry("map_u", "map_v")
+  t = texture(4, g)
+  a = alternative(t, rgb(1, 0, 0))
+  c = geometry("color_r", "color_g", "color_b")
+  output color(front: a * light(), back: c)
+  output displacement(front: noise(perlin, g))
+}
+'''
+
+SCENE = {
+    "version": 1, "outputs": {"color": ["front"]},
+    "layers": {"map_u": "u", "map_v": "v", "vertex": "position", "color_r": 0.5, "uvw": [1, 2, 3], "crease": None},
+    "bitmaps": {"4": "wood.png"}, "alternative": "auto", "alternatives": {"a": "b"},
+    "lights": [{"type": "directional", "direction": [0, 0, 2], "color": 0.5},
+               {"type": "point", "position": [0, 0, 3], "color": [1, 1, 1]}],
+    "environment": {"type": "sky", "zenith": [1, 1, 1], "ground": 0},
+    "normal": [0, 0, 1], "view": [0, 0, 1], "up": [0, 1, 0], "time": 1.5, "animations": {"pulse": 0.25},
+}
+
+# --------------------------------------------------------------------------- hostile values
+
+CONTROL = "\x1b]0;pwned\x07\x1b[2J\x1b[31m\x9b\u202e\x00\r"
+HUGE_NUMBERS = ("1e999", "-1e999", "1e308", "5e-324", "1e-400", "9" * 400, "0x7fffffff", "nan", "inf",
+                "-0", "1e30", "16777217", "4294967296", "18446744073709551616", "-2147483649", "1.5e+",
+                "0.0000000000000000000001")
+INTERESTING_BYTES = (0x00, 0x01, 0x02, 0x03, 0x07, 0x09, 0x0A, 0x0F, 0x10, 0x1B, 0x2E, 0x44, 0x5D,
+                     0x7F, 0x80, 0xFE, 0xFF)
+
+
+def hostile_string(rng: random.Random) -> str:
+    return rng.choice(["", " ", CONTROL, "a" * rng.choice((64, 300, 5000)), "../../../../etc/passwd",
+                       "/proc/self/environ", "\udcff\udcfe", "\u0000", "%s%n", "{}", "名前", "\ufeff",
+                       "$(id)", "\n" * 3, rng.choice(HUGE_NUMBERS)])
+
+
+def mutate_bytes(rng: random.Random, data: bytes, rounds: int | None = None) -> bytes:
+    b = bytearray(data)
+    for _ in range(rounds or rng.choice((1, 1, 2, 3, 8))):
+        op = rng.randrange(8)
+        i = rng.randrange(len(b) + 1) if b else 0
+        if op == 0 and b:
+            b[min(i, len(b) - 1)] ^= 1 << rng.randrange(8)
+        elif op == 1 and b:
+            b[min(i, len(b) - 1)] = rng.choice(INTERESTING_BYTES)
+        elif op == 2:
+            del b[i:i + rng.choice((1, 2, 4, 16, 256))]
+        elif op == 3:
+            b[i:i] = bytes(rng.randrange(256) for _ in range(rng.choice((1, 2, 4, 8))))
+        elif op == 4 and b:
+            j = rng.randrange(len(b))
+            chunk = b[j:j + rng.choice((1, 8, 64, 512))]
+            b[i:i] = chunk * rng.choice((1, 2, 16, 200))
+        elif op == 5:
+            del b[i:]
+        elif op == 6:
+            b[i:i] = rng.choice((CONTROL.encode(), b"\xff\xfe", b"\xef\xbb\xbf", b"\r\n", b"\x00" * 8))
+        elif b:
+            j = rng.randrange(len(b))
+            b[i:i + 4], b[j:j + 4] = b[j:j + 4], b[i:i + 4]
+    return bytes(b[:1 << 20])
+
+# --------------------------------------------------------------------------- readers
+
+
+@dataclass
+class Case:
+    """One run: the files to write in the case directory, the command line, stdin."""
+    reader: str
+    index: int
+    argv: list
+    files: dict = field(default_factory=dict)      # relative path -> bytes
+    stdin: bytes = b""
+    outputs: tuple = ()                             # relative paths the run may write
+    text_stdout: bool = True                        # check stdout for raw controls
+    primary: str | None = None                      # the file a minimiser may shrink
+
+
+def _material_command(rng: random.Random, path: str, kind: str) -> tuple[list, tuple, bool]:
+    """A command that reads ``path``: its argv, the outputs it may write, and
+    whether its stdout is text."""
+    fmt_flag = ["--input-format", kind] if rng.random() < 0.3 else []
+    c = rng.choices(["compile", "lint", "import", "fmt", "bake", "preview", "bench"],
+                    weights=(30, 30, 20, 6, 8, 3, 3))[0]
+    if c == "compile":
+        target = rng.choice(["bytes", "json", "glsl"])
+        argv = ["compile", path, "--target", target, *fmt_flag]
+        if rng.random() < 0.2:
+            argv += ["-O0"]
+        if rng.random() < 0.1:
+            argv += ["--emit", "ir"]
+        if target == "glsl" and rng.random() < 0.5:
+            argv += ["--glsl-form", rng.choice(["functions", "fragment", "compute", "points"])]
+        return argv, (), target != "bytes" or "--emit" in argv
+    if c == "lint":
+        return ["lint", path, "--format", rng.choice(["text", "json", "sarif", "github"]), *fmt_flag], (), True
+    if c == "import":
+        if rng.random() < 0.3:
+            return ["import", path, "-o", "out.mat", *fmt_flag], ("out.mat", "out.n"), True
+        return ["import", path, *fmt_flag], (), True
+    if c == "fmt":
+        check = rng.choice([["--check"], ["--diff"], []])
+        return ["fmt", *check, path], ((path,) if not check else ()), False
+    if c == "bake":
+        out = rng.choice(["o.exr", "o.png"])
+        return (["bake", path, "-o", out, "--size", rng.choice(["1", "2", "3x2"]), "--samples",
+                 rng.choice(["1", "4"]), "-q", *fmt_flag], (out,), True)
+    if c == "preview":
+        return ["preview", path, "-o", "p.png", "--size", "4", "--samples", "1", *fmt_flag], ("p.png",), True
+    return (["bench", path, "--sizes", "2", "--samples", "1", "--memory", "off", "--precision", "float32",
+             *fmt_flag], (), True)
+
+
+def _hex_stream(cmds) -> bytes:
+    return bytes.fromhex("".join("".join(c) for c in cmds))
+
+
+def gen_bytes(rng: random.Random, seeds: Seeds) -> tuple[bytes, str]:
+    cmds = [list(c) for c in rng.choice(seeds.streams)]
+    r = rng.random()
+    if r < 0.08:
+        return bytes(rng.randrange(256) for _ in range(rng.randrange(1, 600))), "bin"
+    if r < 0.6:                                    # field-aware: one field of one command
+        for _ in range(rng.choice((1, 1, 2, 4))):
+            c = rng.choice(cmds)
+            k = rng.randrange(len(c))
+            n = len(c[k]) // 2
+            v = rng.choice([bytes([rng.choice(INTERESTING_BYTES)]) * n, bytes(rng.randrange(256) for _ in range(n)),
+                            (0xFFFFFFFF).to_bytes(4, "big")[-n:] if n else b"",
+                            rng.randrange(256).to_bytes(1, "big") * n])
+            c[k] = v[:n].hex().rjust(2 * n, "0")
+    elif r < 0.8:                                  # command-aware: repeat, drop, splice
+        op = rng.randrange(3)
+        if op == 0:
+            c = rng.choice(cmds)
+            cmds += [c] * rng.choice((2, 50, 250, 1000))
+        elif op == 1 and len(cmds) > 1:
+            del cmds[rng.randrange(len(cmds))]
+        else:
+            cmds += rng.choice(seeds.streams)
+    data = _hex_stream(cmds)
+    if r >= 0.6 or rng.random() < 0.3:
+        data = mutate_bytes(rng, data)
+    return data, rng.choice(["bin", "bin", "bytes", "verse", "dat"])
+
+
+_WRONG = ([], {}, "", "x", 0, -1, 1.5, 1e308, True, None, 2 ** 70, [[[]]], {"": {}}, [None], CONTROL)
+
+
+_DEEP = re.compile(r'"__deep_(list|dict)_(\d+)__"')
+
+
+def _deep(depth: int, list_like: bool = True) -> str:
+    """A marker that _dump turns into ``depth`` nested lists or objects (built
+    as text: a real value that deep cannot be copied or dumped recursively)."""
+    return f"__deep_{'list' if list_like else 'dict'}_{depth}__"
+
+
+def _undeep(m) -> str:
+    n = int(m.group(2))
+    return "[" * n + "0" + "]" * n if m.group(1) == "list" else '{"a":' * n + "0" + "}" * n
+
+
+def mutate_tree(rng: random.Random, doc, rounds: int = 0):
+    """A copy of a JSON value with a few nodes replaced, removed or added."""
+    doc = json.loads(json.dumps(doc))
+    for _ in range(rounds or rng.choice((1, 1, 2, 3))):
+        paths = []
+
+        def walk(v, path):
+            paths.append(path)
+            if isinstance(v, dict):
+                for k in v:
+                    walk(v[k], path + (k,))
+            elif isinstance(v, list):
+                for i, x in enumerate(v):
+                    walk(x, path + (i,))
+        walk(doc, ())
+        path = rng.choice(paths)
+        if not path:
+            if rng.random() < 0.1:
+                doc = rng.choice(_WRONG)
+            continue
+        parent = doc
+        for k in path[:-1]:
+            parent = parent[k]
+        k = path[-1]
+        op = rng.randrange(6)
+        if op <= 1:
+            parent[k] = rng.choice(_WRONG + (_deep(rng.choice((50, 1000, 100000)), rng.random() < 0.5),))
+        elif op == 2:
+            parent[k] = hostile_string(rng) if rng.random() < 0.5 else rng.choice(
+                (float("nan"), float("inf"), -0.0, 7, 9, 93, 128, 3, 255, 65535, -2 ** 31, 2 ** 32))
+        elif op == 3:
+            del parent[k]
+        elif op == 4 and isinstance(parent, list):
+            parent[k:k] = [parent[k]] * rng.choice((1, 10, 300))
+        elif isinstance(parent, dict):
+            parent[hostile_string(rng) if rng.random() < 0.5 else "extra"] = rng.choice(_WRONG)
+    return doc
+
+
+def _dump(rng: random.Random, doc) -> bytes:
+    text = _DEEP.sub(_undeep, json.dumps(doc, allow_nan=True, ensure_ascii=rng.random() < 0.5))
+    data = text.encode("utf-8", "surrogateescape")
+    return mutate_bytes(rng, data, 1) if rng.random() < 0.15 else data
+
+
+def gen_json(rng: random.Random, seeds: Seeds) -> tuple[bytes, str]:
+    if rng.random() < 0.05:
+        depth = rng.choice((100, 1000, 10000, 200000))
+        return (b'{"fragment": ' + b"[" * depth + b"]" * depth + b"}"), "json"
+    return _dump(rng, mutate_tree(rng, rng.choice(seeds.json_docs))), "json"
+
+
+_VML_TEXTS = ("VN_M_BLEND_BOGUS", "VN_M_LIGHT_DIRECT", "VN_M_NOISE_PERLIN_ZERO_TO_ONE", "7", "128", "f0", "f999",
+              "n1", "true", "false", "maybe", "1 2", "1 2 3 4", "65535 65535 65535", "1.#INF", "-1.#IND",
+              "0 0 0", "", "  ", "f1 f1", "n4294967295", "nan nan nan")
+_VML_TAGS = ("fragment-color", "fragment-ramp", "fragment-blender", "fragment-texture", "fragment-clamp",
+             "fragment-output", "node-material", "node-bitmap", "fragments", "dimensions", "layer-uint8",
+             "layer-real64", "point", "col", "min", "data", "type", "mapping", "bitmap", "label", "front")
+
+
+def mutate_vml(rng: random.Random, text: str) -> str:
+    """Element/attribute/text mutations on the text (no parser involved, so
+    no entity is ever resolved here)."""
+    elems = list(re.finditer(r"<([a-z][a-z0-9_-]*)([^<>]*)>([^<]*)</\1>", text))
+    for _ in range(rng.choice((1, 1, 2, 3, 6))):
+        op = rng.randrange(9)
+        if op <= 2 and elems:                       # a text
+            m = rng.choice(elems)
+            val = rng.choice(_VML_TEXTS + HUGE_NUMBERS + (hostile_string(rng),))
+            text = text[:m.start(3)] + val + text[m.end(3):] if m.end(3) <= len(text) else text
+        elif op == 3:                               # an attribute
+            text = re.sub(r'(id|name|node|label|target)="[^"]*"',
+                          lambda mm: f'{mm.group(1)}="{rng.choice(["n1", "f1", "", "x", "n99999999999", CONTROL, "f" + "9" * 30])}"'
+                          if rng.random() < 0.2 else mm.group(0), text)
+        elif op == 4 and elems:                     # drop an element
+            m = rng.choice(elems)
+            text = text[:m.start()] + text[m.end():]
+        elif op == 5 and elems:                     # duplicate an element
+            m = rng.choice(elems)
+            text = text[:m.end()] + m.group() * rng.choice((2, 10, 1000)) + text[m.end():]
+        elif op == 6:                               # a whole node duplicated (shared ids)
+            nodes = list(re.finditer(r"<node-[a-z]+ .*?</node-[a-z]+>", text, re.S))
+            if nodes:
+                m = rng.choice(nodes)
+                text = text[:m.end()] + m.group() * rng.choice((1, 2, 100)) + text[m.end():]
+        elif op == 7:                               # a foreign element
+            tag = rng.choice(_VML_TAGS)
+            pos = rng.randrange(len(text) + 1)
+            text = text[:pos] + f"<{tag}>{rng.choice(_VML_TEXTS)}</{tag}>" + text[pos:]
+        else:                                       # rename a tag
+            m = rng.choice(elems) if elems else None
+            if m:
+                tag = rng.choice(_VML_TAGS)
+                text = text[:m.start()] + f"<{tag}{m.group(2)}>{m.group(3)}</{tag}>" + text[m.end():]
+        elems = list(re.finditer(r"<([a-z][a-z0-9_-]*)([^<>]*)>([^<]*)</\1>", text))
+    return text
+
+
+def _vml_trick(rng: random.Random) -> str:
+    bitmap = ('<vml version="1.0"><node-bitmap id="n4" name="big"><dimensions>{d}</dimensions>'
+              '<layers><layer-uint8 name="col_r">0 1 2 3</layer-uint8></layers></node-bitmap>'
+              '<node-material id="n1" name="m"><fragments><fragment-texture id="f1"><bitmap>n4</bitmap>'
+              '<layer_r>col_r</layer_r></fragment-texture><fragment-output id="f0"><label>color</label>'
+              '<front>f1</front></fragment-output></fragments></node-material></vml>')
+    laughs = "".join(f'<!ENTITY l{i} "{("&l%d;" % (i - 1)) * 10 if i else "lol"}">' for i in range(10))
+    return rng.choice([
+        bitmap.format(d=rng.choice(["65535 65535 65535", "4294967295 1 1", "0 0 0", "-1 2 1", "2 2 1", "1e9 1 1"])),
+        f'<?xml version="1.0"?><!DOCTYPE vml [{laughs}]><vml version="1.0"><node-material id="n1" name="&l9;">'
+        '<fragments></fragments></node-material></vml>',
+        '<?xml version="1.0"?><!DOCTYPE vml [<!ENTITY e SYSTEM "file:///proc/self/environ">]>'
+        '<vml version="1.0"><node-material id="n1" name="&e;"><fragments/></node-material></vml>',
+        '<?xml version="1.0"?><!DOCTYPE vml SYSTEM "http://127.0.0.1:9/vml.dtd"><vml version="1.0"/>',
+        '<?xml version="1.0"?><!DOCTYPE vml [<!ENTITY % p SYSTEM "file:///etc/passwd"> %p;]><vml/>',
+        '<?xml version="1.0" encoding="utf-32"?><vml/>', '<?xml version="1.0" encoding="bogus-x"?><vml/>',
+        "<vml>" + "<a>" * 100000 + "</a>" * 100000 + "</vml>",
+        '<vml version="1.0">' + "".join(f'<node-material id="n1" name="m{i}"><fragments></fragments>'
+                                        '</node-material>' for i in range(rng.choice((2, 1000)))) + "</vml>",
+    ])
+
+
+def gen_vml(rng: random.Random, seeds: Seeds) -> tuple[bytes, str]:
+    if rng.random() < 0.1:
+        text = _vml_trick(rng)
+    else:
+        text = mutate_vml(rng, rng.choice(seeds.vml))
+    data = text.encode("latin-1", "replace") if "latin1" in text[:60] else text.encode("utf-8", "surrogateescape")
+    if rng.random() < 0.1:
+        data = mutate_bytes(rng, data, 1)
+    return data, rng.choice(["vml", "vml", "xml", "txt"])
+
+
+_TOKEN = re.compile(r'"(?:[^"\\\n]|\\.)*"|//[^\n]*|#[0-9a-fA-F]+|\d+\.?\d*(?:[eE][+-]?\d+)?|[A-Za-z_]\w*|\s+|.', re.S)
+_MAT_WORDS = ("material", "fn", "import", "output", "color", "displacement", "rgb", "light", "noise", "ramp",
+              "texture", "geometry", "clamp", "matrix", "mix", "fade", "alternative", "animation", "min", "max",
+              "reflection", "transparency", "volume", "view", "perlin", "point", "bogus_enum", "red", "smooth",
+              "(", ")", "{", "}", ",", ":", "=", "*", "+", "-", "/", "#zz", "#ffffff", "\n", "let", "0", "1")
+
+
+def _nested(rng: random.Random) -> str:
+    depth = rng.choice((100, 200, 1000, 1600, 10000, 80000))
+    form = rng.randrange(5)
+    if form == 0:
+        e = "min(" * depth + "1" + ", 2)" * depth
+    elif form == 1:
+        e = "(" * depth + "1" + ")" * depth
+    elif form == 2:
+        e = "-" * depth + "1"
+    elif form == 3:
+        e = "clamp(" * min(depth, 2000) + "rgb(1,1,1)" + ")" * min(depth, 2000)
+    else:
+        e = " + ".join(["1"] * depth)
+    return f"material m {{\n  output color(front: rgb(1, 1, 1) * {e})\n}}\n"
+
+
+def _chain(rng: random.Random) -> str:
+    n = rng.choice((1000, 10000, 55000))
+    lines = ["  x0 = rgb(1, 1, 1)"] + [f"  x{i} = x{i - 1} * x{i - 1}" for i in range(1, n)]
+    return "material m {\n" + "\n".join(lines) + f"\n  output color(front: x{n - 1})\n}}\n"
+
+
+def _mat_trick(rng: random.Random) -> str:
+    return rng.choice([
+        _nested(rng), _nested(rng), _chain(rng),
+        'import "/proc/self/environ"\n' + rs.GOOD_MAT,
+        f'import "{"a" * 300}"\n' + rs.GOOD_MAT,
+        f'import "{rng.choice(["../../../etc/passwd", "/etc/hostname", ".", "/dev/zero", "fifo", "x.json"])}"\n'
+        + rs.GOOD_MAT,
+        f'material m {{ output color(front: noise({rng.choice(["bogus", "", "7", CONTROL])}, 1)) }}\n',
+        f'material {"m" * rng.choice((300, 70000))} {{ output color(front: rgb(1,1,1)) }}\n',
+        f'material m {{ output "{CONTROL}"(front: rgb(1,1,1)) }}\n// {CONTROL}\n',
+        "".join(f"material m{i} {{ output color(front: rgb({i}, 1, 1)) }}\n" for i in range(rng.choice((100, 2000)))),
+        "".join(f"fn f{i}() = {i}\n" for i in range(rng.choice((100, 20000)))),
+    ])
+
+
+def mutate_mat(rng: random.Random, text: str) -> str:
+    toks = _TOKEN.findall(text)
+    for _ in range(rng.choice((1, 1, 2, 3, 5))):
+        if not toks:
+            toks = [rng.choice(_MAT_WORDS)]
+        i = rng.randrange(len(toks))
+        op = rng.randrange(7)
+        if op == 0:
+            del toks[i]
+        elif op == 1:
+            toks[i:i] = [toks[i]] * rng.choice((1, 2, 50))
+        elif op == 2:
+            j = rng.randrange(len(toks))
+            toks[i], toks[j] = toks[j], toks[i]
+        elif op == 3:
+            toks.insert(i, rng.choice(_MAT_WORDS))
+        elif op == 4:
+            nums = [k for k, t in enumerate(toks) if t[:1].isdigit()]
+            if nums:
+                toks[rng.choice(nums)] = rng.choice(HUGE_NUMBERS)
+        elif op == 5:
+            names = [k for k, t in enumerate(toks) if t[:1].isalpha()]
+            if names:
+                k = rng.choice(names)
+                toks[k] = rng.choice((toks[k] * 100, "a" * 300, "bogus", toks[k] + "\x1b[31m", "é" * 50))
+        else:
+            strs = [k for k, t in enumerate(toks) if t.startswith('"')]
+            if strs:
+                toks[rng.choice(strs)] = '"' + hostile_string(rng).replace('"', "") + '"'
+            else:
+                toks.insert(i, rng.choice(("\x1b[2J", "\x07", "\x00", "\u202e", "\r")))
+    return "".join(toks)
+
+
+def gen_mat(rng: random.Random, seeds: Seeds) -> tuple[bytes, str]:
+    text = _mat_trick(rng) if rng.random() < 0.06 else mutate_mat(rng, rng.choice(seeds.mat))
+    data = text.encode("utf-8", "surrogateescape")
+    if rng.random() < 0.05:
+        data = mutate_bytes(rng, data, 1)
+    return data, "mat"
+
+
+def case_for_input(reader: str, index: int, rng: random.Random, data: bytes, ext: str) -> Case:
+    path = f"in.{ext}"
+    kind = {"bytes": "bytes", "json": "json", "vml": "vml", "mat": "mat"}[reader]
+    if rng.random() < 0.05:                            # through standard input
+        argv, outputs, text = _material_command(rng, "-", kind)
+        if "fmt" not in argv and "--input-format" not in argv:
+            argv += ["--input-format", kind]
+        return Case(reader, index, argv, {}, data, outputs, text, None)
+    argv, outputs, text = _material_command(rng, path, kind)
+    return Case(reader, index, argv, {path: data}, b"", outputs, text, path)
+
+
+def gen_scene_case(rng: random.Random, index: int) -> Case:
+    doc = dict(SCENE)
+    if rng.random() < 0.3:
+        doc["bitmaps"] = {rng.choice(["4", "x", "-1", "99999999999", ""]): rng.choice(
+            ["/proc/self/environ", "../../../etc/passwd", ".", "missing.png", "a" * 300, CONTROL, 7, None])}
+    doc = mutate_tree(rng, doc, rng.choice((1, 2, 3)))
+    data = _dump(rng, doc)
+    files = {"m.mat": SCENE_MAT.encode(), "scene.json": data}
+    c = rng.choice(["compile", "lint", "bake", "compile-glsl", "preview"])
+    if c == "compile":
+        argv = ["compile", "m.mat", "--target", "json", "--scene", "scene.json"]
+        return Case("scene", index, argv, files, b"", (), True, "scene.json")
+    if c == "compile-glsl":
+        argv = ["compile", "m.mat", "--target", "glsl", "--glsl-form", "compute", "--scene", "scene.json"]
+        return Case("scene", index, argv, files, b"", (), True, "scene.json")
+    if c == "lint":
+        return Case("scene", index, ["lint", "m.mat", "--scene", "scene.json"], files, b"", (), True, "scene.json")
+    if c == "preview":
+        return Case("scene", index, ["preview", "m.mat", "-o", "p.png", "--size", "4", "--samples", "1",
+                                     "--scene", "scene.json"], files, b"", ("p.png",), True, "scene.json")
+    return Case("scene", index, ["bake", "m.mat", "-o", "o.exr", "--size", "2", "-q", "--scene", "scene.json"],
+                files, b"", ("o.exr",), True, "scene.json")
+
+
+# --------------------------------------------------------------------------- command lines
+
+#: Paths a command line may name: relative to the case directory, where the
+#: worker has made them (fixtures/ holds the hostile kinds).
+IN_PATHS = ("good.mat", "good.mat", "good.json", "good.vml", "missing.mat", "fixtures", "fixtures/dir.mat",
+            "fixtures/empty.mat", "fixtures/huge.mat", "fixtures/ctrl.mat", "fixtures/env-link.mat",
+            "/proc/self/environ", "fixtures/null-dev", "-", "", "a" * 300 + ".mat", "\udcff.mat",
+            "fixtures/bad\udcff.mat", "good.mat/", "--", "fixtures/fifo")
+OUT_PATHS = ("out.x", "-", "good.mat", "fixtures", "fixtures/null-dev", "fixtures/link-out", "o.exr", "o.png",
+             "nodir/o.png", "a" * 300 + ".png", "\udcffo.png", "o.tiff", "", ".", "fixtures/empty.mat")
+#: Rare paths: a case with one of these may block (a FIFO) or eat memory (an endless device).
+OUT_DIRS = ("bm", "fixtures/dir.mat", "good.mat", "fixtures/null-dev", "nodir/deeper")
+RARE_PATHS = ("fixtures/fifo", "fixtures/zero-dev")
+INTS = ("0", "1", "-1", "4", "-4", "2", "64", "1024", "1025", "1000000000000", "99999999999999999999", "x",
+        "", "nan", "1e3", "3x2", "40000x40000", "0x0", "-3x4", "1x1")
+FLOATS = ("0", "1.5", "-1", "nan", "inf", "-inf", "1e308", "1e999", "x", "", "0x10")
+SPECS = ("u", "v", "position", "normal", "0.5", "1,2,3", "none", "nan", "x", "", "a=b", "4=good.png",
+         "4=fixtures/fifo", "4=/proc/self/environ", "map_u=u", "k=1,-1,0", "directional:0,0,1",
+         "point:0,0,1:1,1,1", "directional:0,0,0", "uniform:1,1,1", "sky:1,1,1:0,0,0", "image:fixtures",
+         "image:missing.exr", "4=fixtures/null-dev", "map_u=" + "a" * 300, CONTROL)
+
+OPTIONS = {
+    "compile": {"-t": ("bytes", "json", "glsl", "x"), "-o": "out", "-O": ("0", "1", "2", "-1", "x"),
+                "--emit": ("target", "ir", "x"), "--node-id": INTS + ("4294967294", "4294967295"),
+                "--create-node": None, "--real64-order": ("reference", "big-endian", "x"),
+                "--glsl-version": ("330", "450", "100"), "--glsl-form": ("functions", "fragment", "compute",
+                                                                         "points", "x"),
+                "--glsl-output": ("color", "displacement", "x", ""), "--glsl-side": ("front", "back", "x"),
+                "--interface-out": "out", "-m": ("m", "marble", "x", ""), "--scene": "in",
+                "--input-format": ("auto", "mat", "json", "bytes", "vml", "x"),
+                "--color": ("auto", "always", "never")},
+    "lint": {"-f": ("text", "json", "sarif", "github", "x"), "--fail-on": ("error", "warning", "note", "never",
+                                                                            "x"),
+             "-o": "out", "--input-format": ("auto", "mat", "json", "bytes", "vml"), "--scene": "in",
+             "--color": ("auto", "always", "never")},
+    "import": {"-o": "out", "--bitmaps": "out", "--no-bitmaps": None,
+               "--input-format": ("auto", "mat", "json", "bytes", "vml")},
+    "fmt": {"--check": None, "--diff": None},
+    "bake": {"-o": "out", "-m": ("m", "x"), "--output": ("color", "displacement", "x"),
+             "--side": ("front", "back"), "--size": INTS, "--samples": INTS, "--precision": ("float32", "float64"),
+             "--format": ("half", "float"), "--engine": ("numpy", "x", ""), "--scene": "in",
+             "--layer": SPECS, "--bitmap": SPECS, "--light": SPECS, "--environment": SPECS, "--normal": SPECS,
+             "--view": SPECS, "--alternative": ("a", "b"), "--time": FLOATS, "--shrink-constant": None,
+             "-q": None},
+    "preview": {"-o": "out", "--size": INTS, "--samples": INTS, "--precision": ("float32", "float64"),
+                "--cutaway": ("auto", "always", "never"), "--layer": SPECS, "--bitmap": SPECS,
+                "--light": SPECS, "--environment": SPECS, "--time": FLOATS},
+    "bench": {"--sizes": ("2", "2,3", "0", "-1", "", "100000", "x"), "--samples": ("1", "4", "0", "-4", "1,1000000"),
+              "--precision": ("float32", "float64"), "--repeat": ("1", "0", "101"),
+              "--memory": ("off", "inline", "separate"), "--quick": None, "--json": None},
+}
+#: Commands whose defaults would bake for long: always given a tiny size.
+TINY = {"bake": ["--size", "2"], "preview": ["--size", "4", "--samples", "1"],
+        "bench": ["--sizes", "2", "--samples", "1", "--memory", "off", "--precision", "float32"]}
+
+
+def _may_write(out: str, opt: str) -> list:
+    """What an output option may change: a new or regular file, a new folder's
+    contents; a symlink's target (written through) but never the link; never
+    a directory's contents for -o, nor a device node (written through, its
+    inode unchanged)."""
+    if out == "fixtures/link-out":
+        return ["fixtures/target"]
+    if opt == "--bitmaps":
+        return {"bm": ["bm"], "fixtures/dir.mat": [out], "nodir/deeper": [out, "nodir"]}.get(out, [])
+    if out in ("fixtures", ".", "fixtures/null-dev", "-", ""):
+        return []
+    return [out]
+
+
+def gen_cli_case(rng: random.Random, index: int) -> Case:
+    cmd = rng.choice(list(OPTIONS) + ["bogus", "", "--version", "--help", "-h"])
+    argv = [cmd] if cmd else []
+    outputs: list = []
+    rare = rng.random() < 0.002
+    paths = IN_PATHS + (RARE_PATHS if rare else ())
+    if cmd in OPTIONS:
+        argv += [rng.choice(paths) for _ in range(rng.choice((1, 1, 1, 2, 0)))]
+        if cmd in TINY and rng.random() < 0.8:
+            argv += TINY[cmd]
+        for _ in range(rng.choice((0, 1, 2, 3, 5))):
+            opt = rng.choice(list(OPTIONS[cmd]))
+            vals = OPTIONS[cmd][opt]
+            if vals is None:
+                argv.append(opt)
+                continue
+            if vals == "out":
+                v = rng.choice(OUT_DIRS if opt == "--bitmaps" else OUT_PATHS)
+                outputs += _may_write(v, opt)
+            elif vals == "in":
+                v = rng.choice(paths + ("scene.json",))
+            else:
+                v = rng.choice(vals)
+            argv += [opt, v] if rng.random() < 0.9 else [f"{opt}={v}" if opt.startswith("--") else opt + v]
+        if rng.random() < 0.05:
+            argv.append(rng.choice(("--bogus", "-Z", "--", "-", "--help", "--output")))
+        if rng.random() < 0.1:
+            rest = argv[1:]
+            rng.shuffle(rest)
+            argv[1:] = rest
+        if cmd in ("bake", "preview") and "-o" not in argv:
+            argv += ["-o", "o.png"]
+            outputs.append("o.png")
+    # never an output over an input of the same run; but fmt rewrites its inputs in place
+    inputs = {a for a in argv[1:] if not a.startswith("-")} - set(outputs)
+    outputs = [o for o in outputs if o not in inputs or cmd == "fmt"]
+    if cmd == "fmt" and "--check" not in argv and "--diff" not in argv:
+        outputs += list(inputs)
+    stdin = rs.GOOD_MAT.encode() if rng.random() < 0.5 else mutate_bytes(rng, rs.GOOD_MAT.encode())
+    text_stdout = not ("bytes" in argv or ("-t" not in argv and cmd == "compile")) and cmd != "fmt"
+    return Case("cli", index, argv, {}, stdin, tuple(o for o in outputs if o not in ("-", "")), text_stdout, None)
+
+
+GENERATORS = {"bytes": gen_bytes, "json": gen_json, "vml": gen_vml, "mat": gen_mat}
+
+
+def make_case(reader: str, seed: int, index: int, seeds: Seeds) -> Case:
+    rng = random.Random(f"{seed}:{reader}:{index}")
+    if reader == "scene":
+        return gen_scene_case(rng, index)
+    if reader == "cli":
+        return gen_cli_case(rng, index)
+    data, ext = GENERATORS[reader](rng, seeds)
+    return case_for_input(reader, index, rng, data, ext)
+
+# --------------------------------------------------------------------------- the scratch directory
+
+
+def make_fixtures(case_dir: Path) -> None:
+    """The files command lines name, hostile kinds under fixtures/."""
+    (case_dir / "good.mat").write_text(rs.GOOD_MAT)
+    (case_dir / "scene.json").write_text(json.dumps(SCENE))
+    (case_dir / "good.vml").write_text(_MINI_VML)
+    fx = case_dir / "fixtures"
+    fx.mkdir()
+    (fx / "dir.mat").mkdir()
+    (fx / "empty.mat").write_bytes(b"")
+    (fx / "ctrl.mat").write_text(f"material m {{ output color(front: rgb(1, 1, 1)) }} {CONTROL}\n")
+    from matc.limits import MAX_TEXT_BYTES
+    rs.make_sparse(fx / "huge.mat", MAX_TEXT_BYTES + 1)
+    with contextlib.suppress(OSError):
+        os.symlink("/proc/self/environ", fx / "env-link.mat")
+    (fx / "target").write_text("keep me\n")
+    os.symlink("target", fx / "link-out")
+    rs.make_fifo(fx / "fifo")
+    rs.make_device(fx / "null-dev", "null")
+    rs.make_device(fx / "zero-dev", "zero")
+    rs.non_utf8_name(fx, b"bad\xff", ".mat")
+    with contextlib.suppress(Exception):
+        from matc.compiler import compile_paths, emit
+        res = compile_paths([str(case_dir / "good.mat")])
+        (case_dir / "good.json").write_bytes(emit(res.program, "json"))
+
+
+def clear_dir(d: Path) -> None:
+    for p in list(d.iterdir()) if d.exists() else []:
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):
+                p.unlink()
+
+
+def _output_bytes(case_dir: Path, outputs) -> int:
+    n = 0
+    for o in outputs:
+        p = case_dir / o
+        with contextlib.suppress(OSError, ValueError):
+            if p.is_file() and not p.is_symlink():
+                n += p.stat().st_size
+    return n
+
+
+def execute(case: Case, case_dir: Path) -> list:
+    """Run one case in ``case_dir`` (cleared first); the promises it broke."""
+    clear_dir(case_dir)
+    if case.reader == "cli":
+        make_fixtures(case_dir)
+    for rel, data in case.files.items():
+        (case_dir / rel).write_bytes(data)
+    before = rs.snapshot(case_dir)
+    run = rs.run_inprocess(case.argv, case.stdin)
+    after = rs.snapshot(case_dir)
+    input_bytes = sum(len(d) for d in case.files.values()) + len(case.stdin) + sum(len(a) for a in case.argv)
+    image_outputs = [o for o in case.outputs if o.endswith((".exr", ".png"))]
+    found = rs.problems(run, input_bytes, _output_bytes(case_dir, set(case.outputs) - set(image_outputs)),
+                        check_stdout_controls=case.text_stdout)
+    changed = [c for c in rs.touched(before, after, case.outputs) if not _bitmap_image(c, case)]
+    if changed:
+        found.append(("touched", "; ".join(changed)[:300]))
+    name = rs.leaks(run, [SECRET] + _ENVIRONMENT)
+    if name:
+        found.append(("leak", f"the environment variable {name} is in the output"))
+    return found
+
+
+def _bitmap_image(change: str, case: Case) -> bool:
+    """import -o X.mat may write X.nID.exr beside it (or into --bitmaps DIR)."""
+    name = change.split(" ", 1)[1].strip("'\"")
+    if "import" in case.argv[:1] and re.search(r"\.n\d+\.exr$", name) and not name.startswith("fixtures/"):
+        return True
+    return "--bitmaps" in case.argv and any(name.startswith(a + "/") or name == a for a in case.outputs)
+
+# --------------------------------------------------------------------------- the worker
+
+
+def _limit_memory(gib: float) -> None:
+    try:
+        import resource
+        n = int(gib * (1 << 30))
+        resource.setrlimit(resource.RLIMIT_AS, (n, n))
+    except (ImportError, ValueError, OSError):
+        pass
+
+
+_ENVIRONMENT: list = []
+
+
+def worker(conn, reader: str, seed: int, start: int, stop: int, scratch: str, memory_gib: float,
+           minimise: bool) -> None:
+    os.environ[SECRET] = SECRET
+    os.environ.pop("MATC_DEBUG", None)
+    _limit_memory(memory_gib)
+    _ENVIRONMENT[:] = rs.environment_lines()
+    seeds = load_seeds()
+    case_dir = Path(scratch) / f"case-{reader}"
+    case_dir.mkdir(parents=True, exist_ok=True)
+    os.chdir(case_dir)
+    for i in range(start, stop):
+        conn.send(("start", i))
+        case = make_case(reader, seed, i, seeds)
+        try:
+            found = execute(case, case_dir)
+        except MemoryError:
+            found = [("memory", "MemoryError in the harness")]
+        small = None
+        if found and minimise and case.primary:
+            small = shrink(case, case_dir, found[0][0])
+        conn.send(("done", i, found, small))
+    conn.send(("end",))
+
+
+def shrink(case: Case, case_dir: Path, kind: str, budget_s: float = 5.0, max_runs: int = 300) -> bytes | None:
+    """A smaller primary input that still breaks the promise ``kind``
+    (chunk deletion, halving the chunk each round), or None."""
+    data = case.files[case.primary]
+    deadline, runs = time.monotonic() + budget_s, 0
+    chunk = max(1, len(data) // 2)
+    while chunk >= 1 and time.monotonic() < deadline and runs < max_runs:
+        i, progressed = 0, False
+        while i < len(data) and time.monotonic() < deadline and runs < max_runs:
+            trial = data[:i] + data[i + chunk:]
+            files = dict(case.files, **{case.primary: trial})
+            runs += 1
+            if any(k == kind for k, _ in execute(Case(**{**case.__dict__, "files": files}), case_dir)):
+                data, progressed = trial, True
+            else:
+                i += chunk
+        if not progressed:
+            chunk //= 2
+    return data if len(data) < len(case.files[case.primary]) else None
+
+# --------------------------------------------------------------------------- the driver
+
+
+@dataclass
+class Tally:
+    cases: Counter = field(default_factory=Counter)              # reader -> cases run
+    outcomes: Counter = field(default_factory=Counter)           # (reader, outcome) -> count
+    failures: list = field(default_factory=list)                 # (reader, index, kind, detail)
+    seconds: Counter = field(default_factory=Counter)
+
+    def failed(self) -> int:
+        return len(self.failures)
+
+
+def run_reader(reader: str, seed: int, count: int, budget: float | None, timeout: float, scratch: str,
+               memory_gib: float, failures_dir: Path | None, tally: Tally, minimise: bool, start: int = 0) -> None:
+    ctx = multiprocessing.get_context("fork")
+    t0 = time.monotonic()
+    i, stop = start, start + count
+    seeds = None
+    while i < stop and (budget is None or time.monotonic() - t0 < budget):
+        parent, child = ctx.Pipe()
+        p = ctx.Process(target=worker, args=(child, reader, seed, i, stop, scratch, memory_gib, minimise),
+                        daemon=True)
+        p.start()
+        child.close()
+        current = None
+        while True:
+            left = None if budget is None else budget - (time.monotonic() - t0)
+            if left is not None and left <= 0 and current is None:
+                break
+            wait = timeout if current is not None else max(timeout, 120)
+            if not parent.poll(wait):
+                kind = "hang" if current is not None else "stall"
+                _record(tally, reader, current if current is not None else i, [(kind, f"no answer in {wait} s")],
+                        None, failures_dir, seed, seeds)
+                p.kill()
+                i = (current if current is not None else i) + 1
+                break
+            try:
+                msg = parent.recv()
+            except (EOFError, OSError):
+                p.join(5)
+                _record(tally, reader, current if current is not None else i,
+                        [("crash", f"the worker died (exit status {p.exitcode})")], None, failures_dir, seed, seeds)
+                i = (current if current is not None else i) + 1
+                break
+            if msg[0] == "start":
+                current = msg[1]
+            elif msg[0] == "done":
+                _, idx, found, small = msg
+                tally.cases[reader] += 1
+                if found:
+                    if seeds is None and failures_dir is not None:
+                        seeds = load_seeds()
+                    _record(tally, reader, idx, found, small, failures_dir, seed, seeds, counted=True)
+                else:
+                    tally.outcomes[(reader, "ok")] += 1
+                current, i = None, idx + 1
+            else:
+                i = stop
+                break
+        p.kill()
+        p.join(5)
+        parent.close()
+    tally.seconds[reader] += time.monotonic() - t0
+
+
+def _record(tally: Tally, reader, index, found, small, failures_dir, seed, seeds, counted=False) -> None:
+    if not counted:
+        tally.cases[reader] += 1
+    for kind, detail in found:
+        tally.outcomes[(reader, kind)] += 1
+        tally.failures.append((reader, index, kind, detail))
+    if failures_dir is None:
+        return
+    case = make_case(reader, seed, index, seeds or load_seeds())
+    d = failures_dir / f"{reader}-{index}-{found[0][0]}"
+    d.mkdir(parents=True, exist_ok=True)
+    for rel, data in case.files.items():
+        (d / rel.replace("/", "_")).write_bytes(data)
+    if case.stdin:
+        (d / "stdin").write_bytes(case.stdin)
+    if small is not None:
+        (d / f"min.{case.primary.rsplit('.', 1)[-1]}").write_bytes(small)
+    (d / "case.json").write_text(json.dumps({"reader": reader, "index": index, "seed": seed,
+                                             "argv": [os.fsencode(a).decode("utf-8", "backslashreplace")
+                                                      for a in case.argv],
+                                             "found": found,
+                                             "replay": f"python bench/fuzz_all.py --seed {seed} --reader {reader} "
+                                                       f"--case {index}"}, indent=1))
+
+
+def signature(reader: str, kind: str, detail: str) -> tuple:
+    """Failures that are probably one bug: same reader, kind and message shape."""
+    if kind == "control":
+        return reader, kind, detail.split(":", 1)[0]
+    if kind in ("unbounded", "hang", "crash", "leak"):
+        return reader, kind
+    return reader, kind, re.sub(r"'[^']*'|\d+", "_", detail)[:60]
+
+
+def report(tally: Tally, out=sys.stdout) -> None:
+    kinds = sorted({k for _, k in tally.outcomes})
+    kinds = ["ok"] + [k for k in kinds if k != "ok"]
+    w = max([6] + [len(r) for r in tally.cases])
+    print(f"{'reader':<{w}} {'cases':>8} " + " ".join(f"{k:>9}" for k in kinds) + "   seconds", file=out)
+    for r in READERS:
+        if r in tally.cases:
+            print(f"{r:<{w}} {tally.cases[r]:>8} " + " ".join(f"{tally.outcomes[(r, k)]:>9}" for k in kinds)
+                  + f"   {tally.seconds[r]:7.1f}", file=out)
+    total = sum(tally.cases.values())
+    print(f"{'total':<{w}} {total:>8} " + " ".join(f"{sum(n for (r, k), n in tally.outcomes.items() if k == kk):>9}"
+                                                for kk in kinds), file=out)
+    seen = Counter()
+    for reader, index, kind, detail in tally.failures:
+        sig = signature(reader, kind, detail)
+        seen[sig] += 1
+        if seen[sig] == 1:
+            print(f"  {reader} #{index} {kind}: {detail[:200]}", file=out)
+    repeats = sum(n - 1 for n in seen.values())
+    if repeats:
+        print(f"  (+{repeats} more failures with the same signature)", file=out)
+
+
+def fuzz(readers=READERS, count: int = 600, seed: int = 1, budget: float | None = None, timeout: float = 10.0,
+         memory_gib: float = 4.0, failures_dir=None, minimise: bool = False, start: int = 0) -> Tally:
+    """Run ``count`` cases (split evenly over ``readers``); the tally."""
+    tally = Tally()
+    per = max(1, count // len(readers))
+    with tempfile.TemporaryDirectory(prefix="matc-fuzz-") as scratch:
+        for r in readers:
+            run_reader(r, seed, per, None if budget is None else budget / len(readers), timeout, scratch,
+                       memory_gib, Path(failures_dir) if failures_dir else None, tally, minimise, start)
+    return tally
+
+
+def replay(reader: str, seed: int, index: int) -> int:
+    """Run one case here, verbosely: its command line, status and what it broke."""
+    os.environ[SECRET] = SECRET
+    _ENVIRONMENT[:] = rs.environment_lines()
+    case = make_case(reader, seed, index, load_seeds())
+    with tempfile.TemporaryDirectory(prefix="matc-fuzz-") as scratch:
+        d = Path(scratch)
+        cwd = os.getcwd()
+        os.chdir(d)
+        try:
+            found = execute(case, d)
+            run = rs.run_inprocess(case.argv, case.stdin)
+        finally:
+            os.chdir(cwd)
+    print("argv:", case.argv)
+    for rel, data in case.files.items():
+        print(f"{rel}: {len(data)} bytes: {data[:300]!r}")
+    print("status:", run.status, "escaped:", run.escaped)
+    print("stderr:", run.err[:2000].decode("utf-8", "replace"))
+    print("found:", found or "nothing")
+    return 1 if found else 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--count", type=int, default=600, help="cases in all, split evenly over the readers")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--reader", action="append", choices=READERS, help="only this reader (repeatable)")
+    ap.add_argument("--budget", type=float, help="seconds in all (split over the readers); stop when spent")
+    ap.add_argument("--timeout", type=float, default=10.0, help="seconds one case may take before it is a hang")
+    ap.add_argument("--memory-gib", type=float, default=4.0, help="RLIMIT_AS of the worker")
+    ap.add_argument("--failures", help="write failing inputs here")
+    ap.add_argument("--minimise", action="store_true", help="shrink each failing input (a few seconds each)")
+    ap.add_argument("--start", type=int, default=0, help="first case index")
+    ap.add_argument("--case", type=int, help="replay this one case of --reader, verbosely")
+    a = ap.parse_args(argv)
+    readers = tuple(a.reader) if a.reader else READERS
+    if a.case is not None:
+        return replay(readers[0], a.seed, a.case)
+    t0 = time.monotonic()
+    tally = fuzz(readers, a.count, a.seed, a.budget, a.timeout, a.memory_gib, a.failures, a.minimise, a.start)
+    report(tally)
+    print(f"{sum(tally.cases.values())} cases in {time.monotonic() - t0:.0f} s, seed {a.seed}: "
+          f"{tally.failed()} failures")
+    return 1 if tally.failed() else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,299 @@
+"""What the robustness suite and the fuzzer share: running matc in-process with
+captured standard streams, the promises every run must keep (exit status,
+no internal error, bounded and escaped output, no file touched but the
+output), scratch-directory snapshots, and hostile files made in a scratch
+directory (FIFOs, scratch device nodes, sparse huge files, odd names).
+
+Nothing here writes outside the directory it is given; device nodes are made
+with os.mknod in that directory, never opened under /dev."""
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import io
+import os
+import re
+import stat
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: Output a run may print, over both streams and every output file: a fixed
+#: 64 KiB (help, usage, summaries, a bounded excerpt per diagnostic) plus 32
+#: bytes per input byte.  Every legitimate output is linear in its input with
+#: a small constant (JSON of a byte stream is ~10x, one diagnostic per ~20 input
+#: bytes with a 160-character excerpt is ~25x); the failures this catches are
+#: quadratic (a diagnostic that echoes the whole input per finding).
+FIXED_OUTPUT_BYTES = 64 * 1024
+OUTPUT_BYTES_PER_INPUT_BYTE = 32
+#: What the capture keeps of a stream (it still counts everything written).
+CAPTURE_BYTES = 1 << 20
+#: Exit statuses matc may return.
+STATUSES = (0, 1, 2)
+
+_SGR = re.compile(rb"\x1b\[[0-9;]*m")          # --color always: the only escape matc may print
+_RAW_CONTROL = re.compile(rb"[\x00-\x08\x0b-\x1f\x7f]|\xc2[\x80-\x9f]")  # C0 but \t \n, DEL, C1
+
+
+def output_bound(input_bytes: int) -> int:
+    return FIXED_OUTPUT_BYTES + OUTPUT_BYTES_PER_INPUT_BYTE * input_bytes
+
+
+class Capped(io.BytesIO):
+    """A byte stream that counts every byte written and keeps the first
+    CAPTURE_BYTES, so a run that prints gigabytes cannot exhaust memory."""
+
+    def __init__(self):
+        super().__init__()
+        self.written = 0
+
+    def write(self, b) -> int:
+        n = len(b)
+        keep = CAPTURE_BYTES - self.written
+        self.written += n
+        if keep > 0:
+            super().write(bytes(b[:keep]))
+        return n
+
+    def isatty(self) -> bool:
+        return False
+
+    def close(self) -> None:
+        """Kept open: the text wrapper closes it when dropped, before it is read."""
+
+
+@dataclass
+class Run:
+    """One run of matc: status, what it printed, and any exception that escaped."""
+    argv: list
+    status: object = None
+    out: bytes = b""
+    err: bytes = b""
+    out_written: int = 0
+    err_written: int = 0
+    escaped: str | None = None           # "TypeError: ..." when something other than SystemExit left main
+
+    @property
+    def text(self) -> str:
+        return (self.out + self.err).decode("utf-8", "replace")
+
+
+def _text_stream(buf) -> io.TextIOWrapper:
+    return io.TextIOWrapper(buf, encoding="utf-8", errors="surrogateescape", write_through=True)
+
+
+def forget_sources() -> None:
+    """Empty matc's cache of source texts (kept for carets), so that one run's
+    file cannot leak into the next run's excerpts and memory stays flat."""
+    from matc import report
+    cache = getattr(report, "_SOURCES", None)
+    if isinstance(cache, dict):
+        cache.clear()
+
+
+def run_inprocess(argv, stdin: bytes = b"") -> Run:
+    """``matc.cli.main(argv)`` with stdin/stdout/stderr as in-memory streams."""
+    from matc.cli import main
+    run = Run([os.fsdecode(a) if isinstance(a, bytes) else a for a in argv])
+    out, err = Capped(), Capped()
+    saved = sys.stdin, sys.stdout, sys.stderr
+    sys.stdin = _text_stream(io.BytesIO(stdin))
+    sys.stdout, sys.stderr = _text_stream(out), _text_stream(err)
+    try:
+        main(list(run.argv))
+        run.status = 0                    # main always exits; returning is itself odd but not fatal
+    except SystemExit as e:
+        run.status = 0 if e.code is None else e.code
+    except Exception as e:               # noqa: BLE001 - whatever escapes is the finding
+        run.escaped = f"{type(e).__name__}: {str(e)[:300]}"
+    finally:
+        with contextlib.suppress(Exception):
+            sys.stdout.flush()
+            sys.stderr.flush()
+        sys.stdin, sys.stdout, sys.stderr = saved
+        forget_sources()
+    run.out, run.err = out.getvalue(), err.getvalue()
+    run.out_written, run.err_written = out.written, err.written
+    return run
+
+
+def run_subprocess(argv, *, cwd=None, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, timeout=60,
+                   preexec=None, memory_bytes: int | None = 2 << 30, env=None) -> Run:
+    """``python -m matc ARGV`` in a child (real file descriptors), with an
+    address-space limit so that a read of an endless device fails fast."""
+    def limits():
+        if memory_bytes is not None:
+            import resource
+            resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
+        if preexec is not None:
+            preexec()
+    full_env = dict(os.environ, PYTHONPATH=str(ROOT), **(env or {}))
+    full_env.pop("MATC_DEBUG", None)
+    run = Run(list(argv))
+    p = subprocess.run([sys.executable, "-m", "matc", *argv], cwd=cwd, stdin=stdin, stdout=stdout,
+                       stderr=subprocess.PIPE, timeout=timeout, env=full_env, preexec_fn=limits)
+    run.status, run.out, run.err = p.returncode, p.stdout or b"", p.stderr
+    run.out_written, run.err_written = len(run.out), len(run.err)
+    return run
+
+
+# --------------------------------------------------------------------------- the promises
+
+
+def problems(run: Run, input_bytes: int = 0, extra_output: int = 0, check_stdout_controls: bool = True) -> list:
+    """Every promise ``run`` broke, as short labels with a detail:
+    ``escaped``, ``status``, ``internal``, ``traceback``, ``memory``,
+    ``unbounded``, ``control``.  Empty when the run kept them all."""
+    found = []
+    if run.escaped:
+        kind = "memory" if run.escaped.startswith("MemoryError") else "escaped"
+        found.append((kind, run.escaped))
+    elif run.status not in STATUSES:
+        found.append(("status", f"exit status {run.status!r}"))
+    text = run.text
+    if "MemoryError" in text:
+        found.append(("memory", _excerpt(text, "MemoryError")))
+    elif "internal error" in text:
+        found.append(("internal", _excerpt(text, "internal error")))
+    if "Traceback (most recent call last)" in text:
+        found.append(("traceback", _excerpt(text, "Traceback")))
+    total = run.out_written + run.err_written + extra_output
+    if total > output_bound(input_bytes):
+        found.append(("unbounded", f"{total} bytes of output for {input_bytes} bytes of input"))
+    streams = [("stderr", run.err)] + ([("stdout", run.out)] if check_stdout_controls else [])
+    for name, data in streams:
+        m = _RAW_CONTROL.search(_SGR.sub(b"", data))
+        if m:
+            found.append(("control", f"raw {m.group()!r} on {name}: "
+                                     f"{data[max(0, m.start() - 40):m.start() + 20]!r}"))
+    return found
+
+
+def environment_lines(limit: int = 64) -> list:
+    """Entries of this process's environment as the kernel shows them
+    (/proc/self/environ), long enough to be unmistakable in an output."""
+    try:
+        raw = Path("/proc/self/environ").read_bytes()
+    except OSError:
+        return []
+    entries = [e.decode("utf-8", "replace") for e in raw.split(b"\0")]
+    return [e for e in entries if len(e) >= 16 and "=" in e][:limit]
+
+
+def leaks(run: Run, secrets) -> str | None:
+    """The first of ``secrets`` that ``run`` printed, cut to its name."""
+    text = run.text
+    for s in secrets:
+        if s in text:
+            return s.split("=", 1)[0]
+    return None
+
+
+def _excerpt(text: str, key: str) -> str:
+    i = text.find(key)
+    return text[i:i + 300].split("\n")[0]
+
+
+def stderr_names(run: Run, *names: str) -> bool:
+    """Whether stderr mentions one of ``names`` (as matc shows them: escaped)."""
+    from matc.display import display_path
+    err = run.err.decode("utf-8", "replace")
+    return any(n in err or display_path(n) in err for n in names)
+
+
+# --------------------------------------------------------------------------- snapshots
+
+
+def _fingerprint(p: Path, st: os.stat_result):
+    kind = stat.S_IFMT(st.st_mode)
+    if stat.S_ISDIR(st.st_mode):       # a folder's mtime moves with its entries, which are compared anyway
+        return (kind, st.st_mode, st.st_ino)
+    digest = None
+    if stat.S_ISREG(st.st_mode) and st.st_size <= (4 << 20) and st.st_blocks:
+        with contextlib.suppress(OSError):
+            digest = hashlib.sha256(p.read_bytes()).hexdigest()
+    return (kind, st.st_mode, st.st_size, st.st_mtime_ns, st.st_ino, digest,
+            os.readlink(p) if stat.S_ISLNK(st.st_mode) else None)
+
+
+def snapshot(root) -> dict:
+    """Every entry under ``root`` (links not followed): kind, mode, size, mtime,
+    inode, a hash of small regular files, a link's target."""
+    root = Path(root)
+    seen = {}
+    for dirpath, dirnames, filenames in os.walk(os.fsencode(root)):
+        for n in dirnames + filenames:
+            p = Path(os.fsdecode(os.path.join(dirpath, n)))
+            with contextlib.suppress(OSError):
+                seen[os.fsdecode(os.path.relpath(os.fsencode(p), os.fsencode(root)))] = _fingerprint(p, p.lstat())
+    return seen
+
+
+def touched(before: dict, after: dict, allowed=()) -> list:
+    """Entries created, removed or changed, except those in ``allowed``
+    (relative paths; an allowed directory allows what is inside it)."""
+    allowed = [a.rstrip("/") for a in allowed]
+
+    def ok(name):
+        return any(name == a or name.startswith(a + "/") for a in allowed)
+    changed = []
+    for name in sorted(set(before) | set(after)):
+        if ok(name) or before.get(name) == after.get(name):
+            continue
+        what = "created" if name not in before else "removed" if name not in after else "changed"
+        changed.append(f"{what} {name!r}")
+    return changed
+
+
+# --------------------------------------------------------------------------- hostile files
+
+
+def make_fifo(path) -> Path | None:
+    if not hasattr(os, "mkfifo"):
+        return None
+    os.mkfifo(path)
+    return Path(path)
+
+
+#: Scratch device nodes by what they do (Linux major/minor numbers).
+DEVICES = {"null": (1, 3), "zero": (1, 5), "full": (1, 7)}
+
+
+def make_device(path, kind: str) -> Path | None:
+    """A character device node at ``path`` (a copy of /dev/null, zero or full
+    in a scratch dir), or None where this process may not make one."""
+    if not hasattr(os, "mknod") or not sys.platform.startswith("linux"):
+        return None
+    try:
+        os.mknod(path, stat.S_IFCHR | 0o666, os.makedev(*DEVICES[kind]))
+    except (PermissionError, OSError):
+        return None
+    return Path(path)
+
+
+def make_sparse(path, size: int) -> Path:
+    """A file of ``size`` bytes that takes no disk (a hole)."""
+    with open(path, "wb") as f:
+        f.truncate(size)
+    return Path(path)
+
+
+def non_utf8_name(directory, stem: bytes = b"bad\xff\xfe", suffix: str = ".mat") -> str | None:
+    """A str path whose name is not UTF-8 (surrogate-escaped, as Python gives
+    argv), or None where the file system refuses such names."""
+    raw = os.path.join(os.fsencode(directory), stem + suffix.encode())
+    try:
+        with open(raw, "wb"):
+            pass
+    except OSError:
+        return None
+    return os.fsdecode(raw)
+
+
+GOOD_MAT = ("material m {\n"
+            "    c = rgb(0.5, 0.25, 1)\n"
+            "    output color(front: c * light(), back: c)\n"
+            "}\n")
