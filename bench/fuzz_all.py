@@ -86,8 +86,8 @@ def load_seeds() -> Seeds:
     mat = _texts([(ROOT / "stdlib_materials", "*.mat"), (ROOT / "tests/golden/glsl", "*.mat"),
                   (ROOT / "tests/golden/import", "*.mat")]) or [rs.GOOD_MAT]
     docs = [json.loads(t) for t in _texts([(ROOT / "tests/golden/json", "*.json")])]
-    vml = _texts([(Path("/work/shared/vml"), "*.vml"), (ROOT / "tests/fixtures", "**/*.vml"),
-                  (ROOT.parent.parent / "shared/vml", "*.vml")]) or [_MINI_VML]
+    shared = next((d for d in (ROOT.parent / "shared/vml", ROOT.parents[1] / "shared/vml") if d.is_dir()), None)
+    vml = _texts(([(shared, "*.vml")] if shared else []) + [(ROOT / "tests/fixtures", "**/*.vml")]) + [_MINI_VML]
     return Seeds(_golden_streams() or [["44 00000005 0001 00 " + "0" * 48]], docs or [{}], vml, mat)
 
 

@@ -29,6 +29,10 @@ ROOT = Path(__file__).resolve().parent.parent
 #: quadratic (a diagnostic that echoes the whole input per finding).
 FIXED_OUTPUT_BYTES = 64 * 1024
 OUTPUT_BYTES_PER_INPUT_BYTE = 32
+#: Longest line a diagnostic may print: a message with a few shown values
+#: (matc.limits.MAX_SHOWN_CHARS each) or an excerpt (MAX_EXCERPT_CHARS) is far
+#: below; a source line echoed whole is not.
+MAX_LINE_BYTES = 4096
 #: What the capture keeps of a stream (it still counts everything written).
 CAPTURE_BYTES = 1 << 20
 #: Exit statuses matc may return.
@@ -120,6 +124,76 @@ def run_inprocess(argv, stdin: bytes = b"") -> Run:
     return run
 
 
+#: Seconds a forked run may take before it counts as a hang (generous: the
+#: machine may be loaded; only a run that never ends should reach it).
+HANG_SECONDS = 20
+
+
+def run_forked(argv, stdin: bytes = b"", timeout: float = HANG_SECONDS, memory_bytes: int | None = 4 << 30,
+               cwd=None) -> Run:
+    """:func:`run_inprocess` in a forked child (cheap: the parent's imports
+    are kept) under an address-space limit; a child past ``timeout`` seconds
+    is killed and the run's status is "hang".  Falls back to run_inprocess
+    where there is no fork."""
+    import pickle
+    import select
+    if not hasattr(os, "fork"):
+        return run_inprocess(argv, stdin)
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:                                     # the child: never returns
+        code = 0
+        try:
+            os.close(r)
+            if cwd is not None:
+                os.chdir(cwd)
+            if memory_bytes is not None:
+                import resource
+                resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
+            try:
+                run = run_inprocess(argv, stdin)
+            except MemoryError:
+                run = Run(list(argv), escaped="MemoryError: in the harness")
+            data = pickle.dumps(run)
+            with os.fdopen(w, "wb") as f:
+                f.write(data)
+        except BaseException:                        # noqa: BLE001 - the child must not return into pytest
+            code = 3
+        finally:
+            os._exit(code)
+    os.close(w)
+    chunks, deadline, hung = [], _now() + timeout, False
+    try:
+        while True:
+            left = deadline - _now()
+            if left <= 0:
+                hung = True
+                break
+            ready, _, _ = select.select([r], [], [], left)
+            if ready:
+                b = os.read(r, 1 << 20)
+                if not b:
+                    break
+                chunks.append(b)
+    finally:
+        os.close(r)
+        if hung:
+            with contextlib.suppress(OSError):
+                os.kill(pid, 9)
+        _, wstatus = os.waitpid(pid, 0)
+    if hung:
+        return Run(list(argv), status="hang", escaped=f"hang: no result in {timeout} s")
+    try:
+        return pickle.loads(b"".join(chunks))
+    except Exception:                               # noqa: BLE001 - the child died before it answered
+        return Run(list(argv), status=f"died ({wstatus})", escaped=f"crash: wait status {wstatus}")
+
+
+def _now() -> float:
+    import time
+    return time.monotonic()
+
+
 def run_subprocess(argv, *, cwd=None, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, timeout=60,
                    preexec=None, memory_bytes: int | None = 2 << 30, env=None) -> Run:
     """``python -m matc ARGV`` in a child (real file descriptors), with an
@@ -143,13 +217,16 @@ def run_subprocess(argv, *, cwd=None, stdin=subprocess.DEVNULL, stdout=subproces
 # --------------------------------------------------------------------------- the promises
 
 
-def problems(run: Run, input_bytes: int = 0, extra_output: int = 0, check_stdout_controls: bool = True) -> list:
+def problems(run: Run, input_bytes: int = 0, extra_output: int = 0, check_stdout_controls: bool = True,
+             diagnostics_on_stdout: bool = False) -> list:
     """Every promise ``run`` broke, as short labels with a detail:
     ``escaped``, ``status``, ``internal``, ``traceback``, ``memory``,
-    ``unbounded``, ``control``.  Empty when the run kept them all."""
+    ``unbounded`` (too much output, or a diagnostic line past MAX_LINE_BYTES),
+    ``control``.  Empty when the run kept them all."""
     found = []
     if run.escaped:
-        kind = "memory" if run.escaped.startswith("MemoryError") else "escaped"
+        kind = run.escaped.split(":", 1)[0] if run.escaped.startswith(("hang", "crash")) else \
+            "memory" if run.escaped.startswith("MemoryError") else "escaped"
         found.append((kind, run.escaped))
     elif run.status not in STATUSES:
         found.append(("status", f"exit status {run.status!r}"))
@@ -163,6 +240,10 @@ def problems(run: Run, input_bytes: int = 0, extra_output: int = 0, check_stdout
     total = run.out_written + run.err_written + extra_output
     if total > output_bound(input_bytes):
         found.append(("unbounded", f"{total} bytes of output for {input_bytes} bytes of input"))
+    for name, data in [("stderr", run.err)] + ([("stdout", run.out)] if diagnostics_on_stdout else []):
+        longest = max((len(line) for line in data.split(b"\n")), default=0)
+        if longest > MAX_LINE_BYTES:
+            found.append(("unbounded", f"a {longest}-byte line on {name}"))
     streams = [("stderr", run.err)] + ([("stdout", run.out)] if check_stdout_controls else [])
     for name, data in streams:
         m = _RAW_CONTROL.search(_SGR.sub(b"", data))
@@ -197,11 +278,11 @@ def _excerpt(text: str, key: str) -> str:
     return text[i:i + 300].split("\n")[0]
 
 
-def stderr_names(run: Run, *names: str) -> bool:
-    """Whether stderr mentions one of ``names`` (as matc shows them: escaped)."""
+def mentions(run: Run, *names: str) -> bool:
+    """Whether the output mentions one of ``names`` (as given, or escaped as matc shows them)."""
     from matc.display import display_path
-    err = run.err.decode("utf-8", "replace")
-    return any(n in err or display_path(n) in err for n in names)
+    text = run.text
+    return any(n in text or display_path(n) in text for n in names)
 
 
 # --------------------------------------------------------------------------- snapshots

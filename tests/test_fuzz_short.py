@@ -1,0 +1,59 @@
+"""The short profile of bench/fuzz_all.py: a fixed seed, a few hundred cases
+per reader (protocol bytes, matc JSON, VML, .mat source, scene files, command
+lines), every promise checked (no internal error, no hang, bounded and escaped
+output, no file touched but the output).  The long run is
+``python bench/fuzz_all.py --count 100000``."""
+import importlib.util
+import io
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+CASES_PER_READER = 150
+SEED = 8
+
+
+def _fuzz_all():
+    spec = importlib.util.spec_from_file_location("fuzz_all", ROOT / "bench" / "fuzz_all.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("fuzz_all", mod)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+fuzz_all = _fuzz_all()
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="the fuzzer's worker needs fork")
+@pytest.mark.parametrize("reader", fuzz_all.READERS)
+def test_short_fuzz_profile_breaks_no_promise(reader, tmp_path):
+    tally = fuzz_all.fuzz((reader,), count=CASES_PER_READER, seed=SEED, timeout=20.0, memory_gib=4.0,
+                          failures_dir=tmp_path / "failures")
+    text = io.StringIO()
+    fuzz_all.report(tally, text)
+    assert tally.cases[reader] == CASES_PER_READER, text.getvalue()
+    assert tally.failed() == 0, f"replay with bench/fuzz_all.py --seed {SEED} --reader {reader} --case N\n" \
+                                + text.getvalue()
+
+
+def test_cases_are_reproducible_from_seed_reader_and_index():
+    seeds = fuzz_all.load_seeds()
+    for reader in fuzz_all.READERS:
+        a = fuzz_all.make_case(reader, SEED, 17, seeds)
+        b = fuzz_all.make_case(reader, SEED, 17, seeds)
+        assert (a.argv, a.files, a.stdin) == (b.argv, b.files, b.stdin)
+
+
+def test_the_harness_sees_a_broken_promise(tmp_path, monkeypatch):
+    """The checks themselves: an internal error, a raw escape and a stray file
+    are each reported (so a green run means something)."""
+    import robust_support as rs
+    run = rs.Run(["x"], status=2, err=b"matc: internal error: KeyError: 7\n\x1b[2J")
+    kinds = {k for k, _ in rs.problems(run)}
+    assert {"internal", "control"} <= kinds
+    before = rs.snapshot(tmp_path)
+    (tmp_path / ".out.exr.tmp1.exr").write_bytes(b"x")
+    assert rs.touched(before, rs.snapshot(tmp_path), ("out.exr",))
+    assert rs.problems(rs.Run(["x"], status=0, out_written=10 ** 7), input_bytes=10)[0][0] == "unbounded"
