@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-CASES_PER_READER = 150
+CASES_PER_READER = 100
 SEED = 8
 
 

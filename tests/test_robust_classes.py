@@ -123,7 +123,8 @@ def _bad_name(tmp):
     p = rs.non_utf8_name(tmp)
     if p is None:
         return None
-    Path(os.fsencode(p)).write_text(rs.GOOD_MAT)
+    with open(os.fsencode(p), "w") as f:
+        f.write(rs.GOOD_MAT)
     return os.path.basename(p)
 
 
@@ -268,7 +269,8 @@ def test_output_a_symlink_keeps_the_link(command, tmp_path):
     os.symlink("target" + ext, tmp_path / ("link" + ext))
     run = _write(tmp_path, command, "link" + ext)
     assert_kept(run)
-    assert os.readlink(tmp_path / ("link" + ext)) == "target" + ext, "the symlink was replaced"
+    link = tmp_path / ("link" + ext)
+    assert link.is_symlink() and os.readlink(link) == "target" + ext, "the symlink was replaced"
     assert run.status in (0, 2)
     _no_temp_files(tmp_path)
 
@@ -337,7 +339,7 @@ def test_a_bake_interrupted_while_writing_leaves_no_temporary_file(sig, tmp_path
         pytest.skip("the bake ended before its temporary file was seen")
     p.send_signal(sig)
     _, err = p.communicate(timeout=60)
-    assert p.returncode != 0
+    assert p.returncode != 0, f"the bake went on after {sig.name} and exited 0"
     assert b"Traceback" not in err, err
     left = [n for n in os.listdir(tmp_path) if n != "m.mat"]
     assert left == [], f"left after {sig.name}: {left}"
