@@ -67,11 +67,32 @@ def read_file(path: str, limit: int = MAX_DATA_BYTES) -> bytes:
             raise ReadError(f"cannot read {shown}: it is {_kind_of(st.st_mode)}, not a regular file")
         if st.st_size > limit:        # no need to read it to know
             raise ReadError(_too_large(shown, limit))
-        return _read_bounded(lambda n: os.read(fd, n), limit, shown)
+        if _in_pseudo_filesystem(path):
+            raise ReadError(f"cannot read {shown}: it is a kernel pseudo-file, not a material file")
+        data = _read_bounded(lambda n: os.read(fd, n), limit, shown)
+        if data and st.st_size == 0:  # a pseudo-file mounted elsewhere: its size says nothing
+            raise ReadError(f"cannot read {shown}: it is a kernel pseudo-file, not a material file")
+        return data
     except OSError as e:
         raise ReadError(f"cannot read {shown}: {e.strerror or e}") from None
     finally:
         os.close(fd)
+
+
+#: Kernel pseudo-filesystems: their "regular files" are process state (the
+#: environment, memory maps, credentials), never materials.  A link to one, as
+#: a hostile repository can commit, must not put its bytes into a CI log.
+_PSEUDO_ROOTS = ("/proc", "/sys")
+
+
+def _in_pseudo_filesystem(path: str) -> bool:
+    if os.name != "posix":
+        return False
+    try:
+        real = os.path.realpath(path)
+    except (OSError, ValueError):
+        return False
+    return any(real == r or real.startswith(r + "/") for r in _PSEUDO_ROOTS if os.path.isdir(r))
 
 
 def _read_stdin(limit: int) -> bytes:

@@ -140,12 +140,25 @@ def test_reading_stops_one_byte_past_the_limit():
     assert sum(asked) == (5 << 20) + 1
 
 
-@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="no /proc")
-def test_proc_files_are_read_bounded():
-    assert os.stat("/proc/self/status").st_size == 0
-    with pytest.raises(ReadError, match="larger than"):
-        read_file("/proc/self/status", 16)
-    assert b"Name:" in read_file("/proc/self/status")
+PROC = pytest.mark.skipif(not os.path.exists("/proc/self/environ"), reason="no /proc")
+
+
+@PROC
+def test_proc_files_are_never_read():
+    with pytest.raises(ReadError, match="kernel pseudo-file"):
+        read_file("/proc/self/status")
+
+
+@PROC
+@pytest.mark.parametrize("cmd", COMMANDS)
+def test_a_link_to_the_environment_is_refused_and_echoes_nothing(tmp_path, cmd):
+    # A hostile repository can commit evil.mat -> /proc/self/environ; linting
+    # it in CI must not print the job's secrets.
+    link = tmp_path / "evil.mat"
+    link.symlink_to("/proc/self/environ")
+    r = matc(cmd, link, env_extra={"MATC_SECRET_TOKEN": "hunter2"})
+    assert r.returncode == 2 and "pseudo-file" in one_line_e112(r)
+    assert b"hunter2" not in r.stdout + r.stderr and b"MATC_SECRET" not in r.stdout + r.stderr
 
 
 def test_a_source_past_the_text_limit_is_refused(tmp_path):
