@@ -502,7 +502,7 @@ def test_deep_input_compiles_or_is_refused_clearly(tmp_path, cmd, name, source):
 
 
 def test_deep_input_beyond_the_limit_is_refused_with_e109(tmp_path):
-    from matc.frontend.lower import MAX_DEPTH
+    from matc.limits import MAX_NESTING as MAX_DEPTH
 
     p = tmp_path / "deeper.mat"
     p.write_bytes(_deep_parens(MAX_DEPTH + 10))

@@ -217,7 +217,7 @@ def test_every_fragment_is_documented_with_its_fields_in_wire_order(cls):
 
 def test_limits_match_the_code():
     limits = _plain(_section(_source("matc-language.7"), "LIMITS"))
-    from matc.frontend.lower import MAX_DEPTH
+    from matc.limits import MAX_NESTING as MAX_DEPTH
     for n in (ir.NAME_MAX_BYTES, ir.RAMP_MAX_POINTS, ir.MAX_FRAGMENTS, MAX_DEPTH):
         assert str(n) in limits, n
 

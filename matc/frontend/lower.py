@@ -26,13 +26,11 @@ from typing import Optional
 from .. import ir
 from ..diagnostics import Diagnostic, Note, diag
 from ..ir import Span
+from ..limits import MAX_NESTING
 from ..semantics import constant_value
 from . import ast as A
 from .builtins import (BLEND_SYMBOLS, BUILTINS, CONSTANT_NAMES, ENUM_WORDS, OUTPUT_PARAMS,
                        REQUIRED, Param)
-
-MAX_DEPTH = 100_000   # expression nesting accepted; deeper is refused with E109
-
 
 class _Fail(Exception):
     """An error already reported; unwinds to the enclosing binding or output."""
@@ -94,7 +92,6 @@ class MaterialLowering:
         self.resolved: dict[int, Optional[int]] = {}   # placeholder -> root id
         self.state: dict[str, str] = {}                # binding -> "active" | "done"
         self.uses: dict[str, int] = {}
-        self.depth = 0
 
     # ------------------------------------------------------------------ driver
     def run(self) -> Optional[ir.Material]:
@@ -121,7 +118,7 @@ class MaterialLowering:
         for name in self.bindings:
             if name not in self.state and self.uses[name] == 0:
                 try:
-                    self.lower_binding(name)
+                    self.drive(self.lower_binding(name))
                 except _Fail:
                     pass
         frags = self.resolve()
@@ -185,7 +182,7 @@ class MaterialLowering:
         for p in OUTPUT_PARAMS:
             e = args.get(p.name)
             try:
-                links[p.name] = None if e is None else self.lower(e, env, self.main)
+                links[p.name] = None if e is None else self.drive(self.lower(e, env, self.main))
             except _Fail:     # reported; keep the output so no "no output" error follows
                 links[p.name] = None
         self.main.add(ir.Output(out.label, links["front"], links["back"], span=out.span))
@@ -195,7 +192,7 @@ class MaterialLowering:
         self.state[name] = "active"
         pid = self.placeholder[name]
         try:
-            root = self.lower(b.expr, Env(None), self.main)
+            root = yield (b.expr, Env(None), self.main)
         except _Fail:
             self.resolved[pid] = None
             self.state[name] = "done"
@@ -208,18 +205,43 @@ class MaterialLowering:
                 self.main.fragments[root] = _renamed(f, name)
 
     # ------------------------------------------------------------------ expressions
-    def lower(self, e: A.Expr, env: Env, bld: Builder) -> int:
-        self.depth += 1
-        try:
-            if self.depth > MAX_DEPTH:
-                self.fail("E109", f"expression nested more than {MAX_DEPTH} levels deep", e.span)
-            return self._lower(e, env, bld)
-        finally:
-            self.depth -= 1
+    # Lowering is written as generators so that it never recurses in Python:
+    # where it needs a sub-expression lowered, a generator yields the request
+    # ``(expr, env, builder)`` and ``drive`` runs it on an explicit stack and
+    # sends back the fragment id.  Source nesting (bounded by the parser, E109),
+    # binding chains and function expansions of any length then cost heap, not
+    # stack.  Within one request, helpers delegate with ``yield from`` (a
+    # bounded depth); _Fail and every other exception unwind through the stack
+    # exactly as they would through recursive calls.
 
-    def _lower(self, e, env, bld) -> int:
+    def drive(self, gen):
+        """Run a lowering generator to its result, every sub-expression it asks
+        for on an explicit stack instead of Python's."""
+        stack = [gen]
+        value = error = None
+        while True:
+            top, thrown, error = stack[-1], error, None
+            try:
+                request = top.send(value) if thrown is None else top.throw(thrown)
+            except StopIteration as done:
+                stack.pop()
+                if not stack:
+                    return done.value
+                value = done.value
+                continue
+            except Exception as e:      # noqa: BLE001 - handed to the caller's frame, as a raise would be
+                stack.pop()
+                if not stack:
+                    raise
+                error = e
+                continue
+            stack.append(self.lower(*request))
+            value = None
+
+    def lower(self, e: A.Expr, env: Env, bld: Builder):
+        """A generator that lowers ``e`` (a fragment id); run it with ``drive``."""
         if isinstance(e, A.Paren):
-            return self.lower(e.inner, env, bld)
+            return (yield (e.inner, env, bld))
         if isinstance(e, A.Number):
             v = self.number(e)
             return bld.add(ir.Color(v, v, v, span=e.span))
@@ -232,17 +254,17 @@ class MaterialLowering:
             if isinstance(inner, A.Number):     # a literal: -0.0 must stay -0.0
                 v = -self.number(inner)
                 return bld.add(ir.Color(v, v, v, span=e.span))
-            x = self.lower(e.operand, env, bld)
+            x = yield (e.operand, env, bld)
             m1 = bld.add(ir.Color(-1.0, -1.0, -1.0, span=e.span))
             return bld.add(ir.Blender(ir.BlendType.MULTIPLY, x, m1, None, span=e.span))
         if isinstance(e, A.BinOp):
-            a = self.lower(e.left, env, bld)
-            b = self.lower(e.right, env, bld)
+            a = yield (e.left, env, bld)
+            b = yield (e.right, env, bld)
             return bld.add(ir.Blender(ir.BlendType[BLEND_SYMBOLS[e.op]], a, b, None, span=e.span))
         if isinstance(e, A.Name):
-            return self.lower_name(e, env, bld)
+            return (yield from self.lower_name(e, env, bld))
         if isinstance(e, A.Call):
-            return self.lower_call(e, env, bld)
+            return (yield from self.lower_call(e, env, bld))
         if isinstance(e, A.String):
             self.fail("E107", "a string is not a colour; strings name layers and labels", e.span)
         if isinstance(e, A.ListExpr):
@@ -257,28 +279,28 @@ class MaterialLowering:
             self.fail("E102", f"number {e.text} is too small for a double and would read as 0", e.span)
         return v
 
-    def lower_name(self, e: A.Name, env: Env, bld: Builder) -> int:
+    def lower_name(self, e: A.Name, env: Env, bld: Builder):
         if env.params is not None:
             th = env.params.get(e.id)
             if th is not None:
                 key = bld.serial
                 if key not in th.ids:
-                    th.ids[key] = self.lower(th.expr, th.env, bld)
+                    th.ids[key] = yield (th.expr, th.env, bld)
                 return th.ids[key]
         elif e.id in self.bindings:
-            return self.ref_binding(e, bld)
+            return (yield from self.ref_binding(e, bld))
         if e.id in CONSTANT_NAMES:
             v = CONSTANT_NAMES[e.id]
             return bld.add(ir.Color(v, v, v, span=e.span))
         self.undefined(e, env)
 
-    def ref_binding(self, e: A.Name, bld: Builder) -> int:
+    def ref_binding(self, e: A.Name, bld: Builder):
         name = e.id
         if not bld.scratch:
             self.uses[name] += 1
             if name not in self.state:
                 try:
-                    self.lower_binding(name)
+                    yield from self.lower_binding(name)
                 except _Fail:
                     pass
             if self.resolved.get(self.placeholder[name], 0) is None:
@@ -292,7 +314,7 @@ class MaterialLowering:
         self.uses[name] += 1
         bld.scratch_active.add(name)
         try:
-            i = self.lower(self.bindings[name].expr, Env(None), bld)
+            i = yield (self.bindings[name].expr, Env(None), bld)
         finally:
             bld.scratch_active.discard(name)
         bld.scratch_bindings[name] = i
@@ -308,10 +330,10 @@ class MaterialLowering:
         self.fail("E104", f"'{e.id}' is not defined {where}{extra}{hint}", e.span)
 
     # ------------------------------------------------------------------ calls
-    def lower_call(self, e: A.Call, env: Env, bld: Builder) -> int:
+    def lower_call(self, e: A.Call, env: Env, bld: Builder):
         fn = self.scope.fns.get(e.func)
         if fn is not None:
-            return self.expand(fn, e, env, bld)
+            return (yield from self.expand(fn, e, env, bld))
         b = BUILTINS.get(e.func)
         if b is None:
             hint = _did_you_mean(e.func, list(BUILTINS) + list(self.scope.fns))
@@ -319,7 +341,9 @@ class MaterialLowering:
         if e.block is not None and not b.block:
             self.fail("E107", f"{e.func}() takes no {{ ... }} block", e.span)
         args = self.bind_args(e.func + "()", b.params, e.args, e.span)
-        v = {p.name: self.arg_value(p, args.get(p.name), env, bld, e) for p in b.params}
+        v = {}
+        for p in b.params:
+            v[p.name] = yield from self.arg_value(p, args.get(p.name), env, bld, e)
         sp = e.span
         BT = ir.BlendType
         if e.func == "rgb":
@@ -355,25 +379,26 @@ class MaterialLowering:
         if e.func == "matrix":
             return bld.add(ir.Matrix(v["matrix"], v["data"], span=sp))
         if e.func == "ramp":
+            points = yield from self.ramp_points(e, env)
             return bld.add(ir.Ramp(ir.RampType(v["type"]), ir.RampChannel(v["channel"]), v["mapping"],
-                                   self.ramp_points(e, env, bld), span=sp))
+                                   points, span=sp))
         if e.func == "animation":
             return bld.add(ir.Animation(v["label"], span=sp))
         if e.func == "alternative":
             return bld.add(ir.Alternative(v["a"], v["b"], span=sp))
         raise AssertionError(e.func)
 
-    def ramp_points(self, e: A.Call, env, bld) -> tuple:
+    def ramp_points(self, e: A.Call, env):
         if e.block is None:
             self.fail("E107", "ramp() needs its points: ramp(x) { 0.0: rgb(0, 0, 0)  1.0: #ffffff }", e.span)
         pts = []
         for p in e.block:
-            pos = self.const_number(p.pos, env, "a ramp position")
-            col = self.constant(p.color, env, "a ramp colour")
+            pos = yield from self.const_number(p.pos, env, "a ramp position")
+            col = yield from self.constant(p.color, env, "a ramp colour")
             pts.append(ir.RampPoint(pos, *col))
         return tuple(pts)
 
-    def expand(self, fn: A.FnDecl, e: A.Call, env: Env, bld: Builder) -> int:
+    def expand(self, fn: A.FnDecl, e: A.Call, env: Env, bld: Builder):
         if fn.name in env.calls:
             chain = " -> ".join(env.calls[env.calls.index(fn.name):] + (fn.name,))
             self.fail("E108", f"function '{fn.name}' calls itself ({chain}); functions expand inline",
@@ -387,7 +412,7 @@ class MaterialLowering:
         args = self.bind_args(f"function '{fn.name}'", params, e.args, e.span)
         thunks = {n: Thunk(args[n], env) for n, _ in fn.params}
         first_new = bld.next_id
-        root = self.lower(fn.body, Env(thunks, env.calls + (fn.name,)), bld)
+        root = yield (fn.body, Env(thunks, env.calls + (fn.name,)), bld)
         if root is not None and root >= first_new:
             # The fragment the call produces is reported at the call, not in the body.
             import dataclasses
@@ -437,11 +462,11 @@ class MaterialLowering:
         k = p.kind
         what = f"'{p.name}' of {call.func}()"
         if k == "frag":
-            return self.lower(e, env, bld)
+            return (yield (e, env, bld))
         if k == "const":
-            return self.constant(e, env, what)
+            return (yield from self.constant(e, env, what))
         if k == "num":
-            return self.const_number(e, env, what)
+            return (yield from self.const_number(e, env, what))
         if k == "str":
             e = _unparen(e)
             if not isinstance(e, A.String):
@@ -473,11 +498,14 @@ class MaterialLowering:
                 n = len(e.items) if isinstance(e, A.ListExpr) else None
                 self.fail("E107", f"{what} must be a list of 16 numbers (row-major 4x4)"
                           + (f", got {n}" if n is not None else ""), e.span)
-            return tuple(self.const_number(x, env, "a matrix entry") for x in e.items)
+            entries = []
+            for x in e.items:
+                entries.append((yield from self.const_number(x, env, "a matrix entry")))
+            return tuple(entries)
         raise AssertionError(k)
 
     # ------------------------------------------------------------------ constants
-    def constant(self, e: A.Expr, env: Env, what: str) -> tuple:
+    def constant(self, e: A.Expr, env: Env, what: str):
         """Evaluate ``e`` at compile time, with the run-time semantics."""
         e0 = _unparen(e)
         if isinstance(e0, A.Number):
@@ -486,7 +514,7 @@ class MaterialLowering:
         if isinstance(e0, A.HexColor):
             return e0.rgb
         scratch = Builder(scratch=True)
-        root = self.lower(e, env, scratch)
+        root = yield (e, env, scratch)
         values: dict[int, tuple] = {}
         order = _topo(scratch.fragments, root)
         for i in order:
@@ -500,8 +528,8 @@ class MaterialLowering:
             values[i] = val
         return values[root]
 
-    def const_number(self, e: A.Expr, env: Env, what: str) -> float:
-        r, g, b = self.constant(e, env, what)
+    def const_number(self, e: A.Expr, env: Env, what: str):
+        r, g, b = yield from self.constant(e, env, what)
         if ir.fragment_key(ir.Color(r, r, r)) != ir.fragment_key(ir.Color(r, g, b)):
             self.fail("E107", f"{what} must be a single number, not a colour", e.span)
         return r

@@ -33,6 +33,7 @@ from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput
 
 from ..diagnostics import Diagnostic, diag
 from ..ir import Span
+from ..limits import MAX_NESTING
 from . import ast as A
 
 GRAMMAR_NAME = "matc.lark"
@@ -173,6 +174,56 @@ _COMMENTS: list = []
 def _keep_comment(tok):
     _COMMENTS.append(tok)
     return tok
+
+
+class _TooDeep(Exception):
+    """Raised from the lexer at the token that nests past MAX_NESTING."""
+
+    def __init__(self, tok):
+        super().__init__(tok)
+        self.tok = tok
+
+
+class _Nesting:
+    """How deep the tokens lexed so far nest: open brackets of every kind plus
+    the run of minus signs just before the current token.  Only these grow
+    the parser's stack (an operator chain is reduced as it goes), so checking
+    them as each token is lexed bounds the parse's memory and refuses a too
+    deep input (E109) before any tree is built.  Active only inside parse()."""
+
+    OPEN = frozenset({"LPAR", "LSQB", "LBRACE"})
+    CLOSE = frozenset({"RPAR", "RSQB", "RBRACE"})
+
+    def __init__(self):
+        self.active = False
+        self.brackets = 0
+        self.minus = 0
+
+    def start(self):
+        self.active, self.brackets, self.minus = True, 0, 0
+
+    def watch(self, tok):
+        if not self.active:
+            return tok
+        t = tok.type
+        if t == "MINUS":
+            self.minus += 1
+        else:
+            self.minus = 0
+            if t in self.OPEN:
+                self.brackets += 1
+            elif t in self.CLOSE and self.brackets:
+                self.brackets -= 1
+        if self.brackets + self.minus > MAX_NESTING:
+            raise _TooDeep(tok)
+        return tok
+
+
+_NESTING = _Nesting()
+# Every terminal but COMMENT (which does not end a run of minus signs).
+_WATCHED = ("NAME", "NUMBER", "STRING", "HEXCOLOR", "PLUS", "MINUS", "STAR", "SLASH", "LPAR", "RPAR",
+            "LSQB", "RSQB", "LBRACE", "RBRACE", "COMMA", "COLON", "EQUAL", "IMPORT", "FN", "MATERIAL",
+            "OUTPUT")
 _PARSER: Optional[Lark] = None
 
 
@@ -188,7 +239,7 @@ def _parser() -> Lark:
             cache = os.path.join(tempfile.gettempdir(), "matc-grammar.lark-cache")
         kw = dict(parser="lalr", lexer="basic", maybe_placeholders=True,
                   transformer=_BUILDER, propagate_positions=False,
-                  lexer_callbacks={"COMMENT": _keep_comment})
+                  lexer_callbacks={"COMMENT": _keep_comment, **{t: _NESTING.watch for t in _WATCHED}})
         path = grammar_path()
         text = path.read_text(encoding="utf-8")
         try:
@@ -298,17 +349,22 @@ def parse(text: str, file: str = "<input>") -> tuple[Optional[A.Module], list[Di
 
     parser = _parser()
     _COMMENTS.clear()
+    _NESTING.start()
     try:
         items = parser.parse(text, on_error=on_error)
+    except _TooDeep as e:
+        _COMMENTS.clear()
+        diags.append(diag("E109", f"nested more than {MAX_NESTING} levels deep (brackets and minus signs)",
+                          _tok_span(file, e.tok, text)))
+        return None, sorted(diags, key=lambda d: (d.span.line, d.span.col))
     except UnexpectedInput as e:
         if not diags:
             tok = getattr(e, "token", None)
             sp = _tok_span(file, tok, text) if tok is not None else Span(file, e.line, e.column, e.line, e.column + 1)
             diags.append(diag("E100", "unexpected end of file" if isinstance(e, UnexpectedEOF) or (tok is not None and tok.type == "$END") else "syntax error", sp))
         return None, diags
-    except RecursionError:  # pragma: no cover - the inline transformer does not recurse
-        diags.append(diag("E109", "input nested too deeply to parse", Span(file, 1, 1, 1, 2)))
-        return None, diags
+    finally:
+        _NESTING.active = False
     for tok in _COMMENTS:
         comments.append(A.Comment(str(tok), Span(file, tok.line, tok.column, tok.line, tok.column + len(tok))))
     _COMMENTS.clear()
