@@ -3,7 +3,8 @@
 Works from the parse tree, so that the layout is the same whatever the input's
 was, and keeps every comment.  The rules:
 
-* four spaces per level; one blank line between top-level items (imports stay
+* four spaces per level, up to 16 levels (deeper stays at 64 columns, so the
+  output is linear in the input); one blank line between top-level items (imports stay
   together); within a material or ramp block a blank line in the source
   survives as one blank line, more collapse to one;
 * ``a = b + c``, ``f(x, k: v)``: one space around binary operators and ``=``,
@@ -88,6 +89,7 @@ class _Layout:
         self.container_of: dict[int, tuple] = {}   # id(anchor node) -> its container key
         self.flat_cache: dict[int, Optional[str]] = {}
         self.start_of: dict[int, int] = {}
+        self.match_of: Optional[dict[int, int]] = None   # bracket token index -> its closer
         self.comment_lines = sorted(c.span.line for _, c in self.comment_toks)
 
     # ------------------------------------------------------------------ tokens
@@ -114,16 +116,21 @@ class _Layout:
         return self.end_at[(span.end_line, span.end_col)]
 
     def matching(self, i: int) -> int:
-        depth = 0
-        for j in range(i, len(self.toks)):
-            v = self.toks[j].value
-            if v in "([{" and self.toks[j].type != "STRING":
-                depth += 1
-            elif v in ")]}" and self.toks[j].type != "STRING":
-                depth -= 1
-                if depth == 0:
-                    return j
-        raise AssertionError("unbalanced brackets")
+        """The index of the bracket that closes the one at token ``i``."""
+        if self.match_of is None:
+            self.match_of, open_at = {}, []
+            for j, t in enumerate(self.toks):
+                if t.type == "STRING":
+                    continue
+                if t.value in ("(", "[", "{"):
+                    open_at.append(j)
+                elif t.value in (")", "]", "}"):
+                    if not open_at:
+                        raise AssertionError("unbalanced brackets")
+                    self.match_of[open_at.pop()] = j
+        if i not in self.match_of:
+            raise AssertionError("unbalanced brackets")
+        return self.match_of[i]
 
     # ------------------------------------------------------------------ the tree's anchors
     def anchor(self, node, start: int, end: int, depth: int, container: tuple):
@@ -360,165 +367,280 @@ class _Layout:
         return self.lines[span.line - 1][span.col - 1:span.end_col - 1]
 
     # -- expressions
-    def flat(self, e) -> Optional[str]:
-        """``e`` on one line, or None where it cannot be (a comment inside, a
-        ramp block with points).  Independent of position, so cached."""
-        k = id(e)
-        if k in self.flat_cache:
-            return self.flat_cache[k]
-        # Operator chains: iterative, left spine first.
-        r = self._flat(e)
-        self.flat_cache[k] = r
-        return r
+    # Linear in the input, however deep it nests: flat widths are computed once
+    # per node, bottom-up and without recursion; a node's flat text is built
+    # only where it is written, by one pass over its subtree; and everything is
+    # written into one _Writer, so no text is ever copied into its parent's.
+    # Indentation stops growing at MAX_INDENT, so the output is linear too
+    # (1,000 levels at four spaces each would otherwise be 2 MB of spaces).
 
-    def _flat(self, e) -> Optional[str]:
-        if isinstance(e, (A.Number, A.HexColor)):
-            return e.text
-        if isinstance(e, A.String):
-            return self.src(e.span)
-        if isinstance(e, A.Name):
-            return e.id
-        if isinstance(e, A.Paren):
-            inner = self.flat(e.inner)
-            return None if inner is None else f"({inner})"
-        if isinstance(e, A.Neg):
-            inner = self.flat(e.operand)
-            return None if inner is None else f"-{inner}"
-        if isinstance(e, A.BinOp):
-            spine, x = [], e
-            while isinstance(x, A.BinOp):
-                spine.append(x)
-                x = x.left
-            acc = self.flat(x)
-            for b in reversed(spine):
-                right = self.flat(b.right)
-                if acc is None or right is None:
-                    acc = None
-                    break
-                acc = f"{acc} {b.op} {right}"
-            return acc
+    def flat_len(self, e) -> Optional[int]:
+        """The width of ``e`` on one line, or None where it cannot be on one
+        line (a comment inside, a ramp block with points, a matrix)."""
+        memo = self.flat_cache
+        if id(e) in memo:
+            return memo[id(e)]
+        stack = [(e, False)]
+        while stack:
+            x, kids_done = stack.pop()
+            if id(x) in memo:
+                continue
+            if kids_done:
+                memo[id(x)] = self._len_of(x)
+                continue
+            stack.append((x, True))
+            stack.extend((k, False) for k in self._flat_kids(x) if id(k) not in memo)
+        return memo[id(e)]
+
+    def _breakable(self, e) -> bool:
+        """Whether ``e`` can never be written on one line."""
         if isinstance(e, A.ListExpr):
-            key = ("list", id(e))
-            if key in self.forced or len(e.items) == MATRIX_ITEMS:
-                return None     # a matrix is always written as four rows
-            items = [self.flat(x) for x in e.items]
-            return None if any(i is None for i in items) else "[" + ", ".join(items) + "]"
+            return ("list", id(e)) in self.forced or len(e.items) == MATRIX_ITEMS
         if isinstance(e, A.Call):
-            key = ("args", id(e))
-            if key in self.forced or (e.block is not None and (e.block or ("block", id(e)) in self.forced)):
+            return ("args", id(e)) in self.forced or (
+                e.block is not None and (bool(e.block) or ("block", id(e)) in self.forced))
+        return False
+
+    def _flat_kids(self, e) -> list:
+        if isinstance(e, A.Paren):
+            return [e.inner]
+        if isinstance(e, A.Neg):
+            return [e.operand]
+        if isinstance(e, A.BinOp):
+            return [e.left, e.right]
+        if self._breakable(e):
+            return []
+        if isinstance(e, A.ListExpr):
+            return e.items
+        if isinstance(e, A.Call):
+            return [a.value for a in e.args]
+        return []
+
+    def _len_of(self, e) -> Optional[int]:
+        """flat_len of ``e``, its children's already known."""
+        memo = self.flat_cache
+        if isinstance(e, (A.Number, A.HexColor)):
+            return len(e.text)
+        if isinstance(e, A.String):
+            return e.span.end_col - e.span.col
+        if isinstance(e, A.Name):
+            return len(e.id)
+        if self._breakable(e):
+            return None
+        if isinstance(e, (A.Paren, A.Neg, A.BinOp, A.ListExpr, A.Call)):
+            kids = [memo[id(k)] for k in self._flat_kids(e)]
+            if any(k is None for k in kids):
                 return None
-            args = [self.arg_flat(a) for a in e.args]
-            if any(a is None for a in args):
-                return None
-            return f"{e.func}({', '.join(args)})" + (" {}" if e.block is not None else "")
+            if isinstance(e, A.Paren):
+                return kids[0] + 2
+            if isinstance(e, A.Neg):
+                return kids[0] + 1
+            if isinstance(e, A.BinOp):
+                return kids[0] + kids[1] + len(e.op) + 2
+            commas = 2 * max(len(kids) - 1, 0)
+            if isinstance(e, A.ListExpr):
+                return 2 + sum(kids) + commas
+            keywords = sum(len(a.keyword) + 2 for a in e.args if a.keyword)
+            return len(e.func) + 2 + sum(kids) + commas + keywords + (3 if e.block is not None else 0)
         raise AssertionError(type(e))
 
-    def arg_flat(self, a: A.Arg) -> Optional[str]:
-        v = self.flat(a.value)
-        if v is None:
-            return None
-        return f"{a.keyword}: {v}" if a.keyword else v
+    def arg_flat_len(self, a: A.Arg) -> Optional[int]:
+        n = self.flat_len(a.value)
+        return None if n is None else n + (len(a.keyword) + 2 if a.keyword else 0)
+
+    def flat(self, e) -> str:
+        """``e`` on one line (flat_len(e) must not be None), in one pass."""
+        out: list[str] = []
+        stack: list = [e]
+        while stack:
+            x = stack.pop()
+            if isinstance(x, str):
+                out.append(x)
+            elif isinstance(x, (A.Number, A.HexColor)):
+                out.append(x.text)
+            elif isinstance(x, A.String):
+                out.append(self.src(x.span))
+            elif isinstance(x, A.Name):
+                out.append(x.id)
+            elif isinstance(x, A.Paren):
+                stack += [")", x.inner, "("]
+            elif isinstance(x, A.Neg):
+                stack += [x.operand, "-"]
+            elif isinstance(x, A.BinOp):
+                stack += [x.right, f" {x.op} ", x.left]
+            elif isinstance(x, A.Arg):
+                stack.append(x.value)
+                if x.keyword:
+                    stack.append(f"{x.keyword}: ")
+            else:
+                items = x.items if isinstance(x, A.ListExpr) else x.args
+                opener, closer = ("[", "]") if isinstance(x, A.ListExpr) else (x.func + "(", ")")
+                if isinstance(x, A.Call) and x.block is not None:
+                    closer += " {}"
+                stack.append(closer)
+                for k in range(len(items) - 1, -1, -1):
+                    stack.append(items[k])
+                    if k:
+                        stack.append(", ")
+                stack.append(opener)
+        return "".join(out)
+
+    def arg_flat(self, a: A.Arg) -> str:
+        return self.flat(a)
 
     def expr_text(self, e, ind: str, col: int) -> str:
-        f = self.flat(e)
-        if f is not None and col + len(f) <= WIDTH:
-            return f
-        if isinstance(e, A.Paren):
-            return "(" + self.expr_text(e.inner, ind, col + 1) + ")"
-        if isinstance(e, A.Neg):
-            return "-" + self.expr_text(e.operand, ind, col + 1)
-        if isinstance(e, A.BinOp):
+        """``e`` laid out from column ``col``, continuation lines indented from ``ind``."""
+        w = _Writer(col)
+        self.write_expr(e, ind, w)
+        return w.text()
+
+    def args_text(self, key, args, ind: str, col: int) -> str:
+        w = _Writer(col)
+        self.write_args(key, args, ind, w)
+        return w.text()
+
+    def write_expr(self, e, ind: str, w: "_Writer"):
+        n = self.flat_len(e)
+        if n is not None and w.col + n <= WIDTH:
+            w.write(self.flat(e))
+        elif isinstance(e, A.Paren):
+            w.write("(")
+            self.write_expr(e.inner, ind, w)
+            w.write(")")
+        elif isinstance(e, A.Neg):
+            w.write("-")
+            self.write_expr(e.operand, ind, w)
+        elif isinstance(e, A.BinOp):
             spine, x = [], e
             while isinstance(x, A.BinOp):
                 spine.append(x)
                 x = x.left
-            acc = self.expr_text(x, ind, col)
+            self.write_expr(x, ind, w)
             for b in reversed(spine):
-                c = len(acc.rsplit("\n", 1)[-1]) if "\n" in acc else col + len(acc)
-                acc = f"{acc} {b.op} " + self.expr_text(b.right, ind, c + len(b.op) + 2)
-            return acc
-        if isinstance(e, A.ListExpr):
-            return self.list_text(e, ind)
-        if isinstance(e, A.Call):
-            text = e.func + self.args_text(("args", id(e)), e.args, ind, col + len(e.func))
+                w.write(f" {b.op} ")
+                self.write_expr(b.right, ind, w)
+        elif isinstance(e, A.ListExpr):
+            self.write_list(e, ind, w)
+        elif isinstance(e, A.Call):
+            w.write(e.func)
+            self.write_args(("args", id(e)), e.args, ind, w)
             if e.block is not None:
-                text += " " + self.block_text(e, ind)
-            return text
-        return f if f is not None else ""   # atoms always have a flat form
+                w.write(" ")
+                self.write_block(e, ind, w)
+        else:
+            w.write(self.flat(e))   # atoms always have a flat form
 
-    def args_text(self, key, args, ind: str, col: int) -> str:
+    def write_args(self, key, args, ind: str, w: "_Writer"):
         if key not in self.forced:
-            flat = [self.arg_flat(a) for a in args]
-            if all(a is not None for a in flat):
-                one = "(" + ", ".join(flat) + ")"
-                if col + len(one) <= WIDTH:
-                    return one
+            lens = [self.arg_flat_len(a) for a in args]
+            if all(n is not None for n in lens) and w.col + 2 + sum(lens) + 2 * max(len(args) - 1, 0) <= WIDTH:
+                w.write("(" + ", ".join(self.arg_flat(a) for a in args) + ")")
+                return
         if not args and key not in self.header and not self.footer.get(key):
-            return "()"
-        hug = self.hug(key, args, ind, col)
-        if hug is not None:
-            return hug
-        inner = ind + INDENT
-        out = ["(" + self.header_text(key)]
-        for k, a in enumerate(args):
-            self.leading(out, a, inner, first=True)
+            w.write("()")
+            return
+        if self.hug(key, args, ind, w):
+            return
+        inner = _deeper(ind)
+        w.write("(" + self.header_text(key))
+        for a in args:
+            w.lines(self.leading, a, inner, first=True)
             prefix = f"{a.keyword}: " if a.keyword else ""
-            text = inner + prefix + self.expr_text(a.value, inner, len(inner) + len(prefix)) + ","
-            out.append(text + self.trail(self.box[id(a)]))
-        self.footer_lines(out, key, inner, False)
-        out.append(ind + ")")
-        return "\n".join(out)
+            w.newline(inner + prefix)
+            self.write_expr(a.value, inner, w)
+            w.write("," + self.trail(self.box[id(a)]))
+        w.lines(self.footer_lines, key, inner, False)
+        w.newline(ind + ")")
 
-    def hug(self, key, args, ind: str, col: int) -> Optional[str]:
+    def hug(self, key, args, ind: str, w: "_Writer") -> bool:
         """``f(a, [`` rows ``])``: a call whose last argument is a list, with
-        everything else on the first line."""
+        everything else on the first line.  Whether it wrote that."""
         if not args:
-            return None
+            return False
         last = args[-1]
         if key in self.forced or not isinstance(last.value, A.ListExpr) \
                 or self.box[id(last)].leading or self.box[id(last)].trailing:
-            return None
-        head = [self.arg_flat(a) for a in args[:-1]]
-        if any(h is None for h in head):
-            return None
+            return False
+        lens = [self.arg_flat_len(a) for a in args[:-1]]
+        if any(n is None for n in lens):
+            return False
         kw = f"{last.keyword}: " if last.keyword else ""
-        first = "(" + "".join(h + ", " for h in head) + kw + "["
-        if col + len(first) > WIDTH:
-            return None
-        return first + self.list_text(last.value, ind)[1:] + ")"
+        if w.col + 1 + sum(n + 2 for n in lens) + len(kw) + 1 > WIDTH:
+            return False
+        w.write("(" + "".join(self.arg_flat(a) + ", " for a in args[:-1]) + kw)
+        self.write_list(last.value, ind, w)
+        w.write(")")
+        return True
 
-    def list_text(self, e: A.ListExpr, ind: str) -> str:
+    def write_list(self, e: A.ListExpr, ind: str, w: "_Writer"):
         key = ("list", id(e))
-        inner = ind + INDENT
-        out = ["[" + self.header_text(key)]
+        inner = _deeper(ind)
+        w.write("[" + self.header_text(key))
         has_comments = any(self.box[id(x)].leading or self.box[id(x)].trailing for x in e.items)
-        flat = [self.flat(x) for x in e.items]
-        if len(e.items) == MATRIX_ITEMS and not has_comments and all(f is not None for f in flat):
+        flat = [self.flat_len(x) is not None for x in e.items]
+        if len(e.items) == MATRIX_ITEMS and not has_comments and all(flat):
             for r in range(4):
-                out.append(inner + ", ".join(flat[4 * r:4 * r + 4]) + ",")
+                w.newline(inner + ", ".join(self.flat(x) for x in e.items[4 * r:4 * r + 4]) + ",")
         else:
             for x in e.items:
-                self.leading(out, x, inner, first=True)
-                out.append(inner + self.expr_text(x, inner, len(inner)) + "," + self.trail(self.box[id(x)]))
-        self.footer_lines(out, key, inner, False)
-        out.append(ind + "]")
-        return "\n".join(out)
+                w.lines(self.leading, x, inner, first=True)
+                w.newline(inner)
+                self.write_expr(x, inner, w)
+                w.write("," + self.trail(self.box[id(x)]))
+        w.lines(self.footer_lines, key, inner, False)
+        w.newline(ind + "]")
 
-    def block_text(self, e: A.Call, ind: str) -> str:
+    def write_block(self, e: A.Call, ind: str, w: "_Writer"):
         key = ("block", id(e))
         if not e.block and key not in self.forced:
-            return "{}"
-        inner = ind + INDENT
-        out = ["{" + self.header_text(key)]
+            w.write("{}")
+            return
+        inner = _deeper(ind)
+        w.write("{" + self.header_text(key))
         for k, p in enumerate(e.block):
-            self.leading(out, p, inner, first=(k == 0))
-            pos = self.expr_text(p.pos, inner, len(inner))
-            last = len(pos.rsplit("\n", 1)[-1]) if "\n" in pos else len(inner) + len(pos)
-            color = self.expr_text(p.color, inner, last + 2)
-            out.append(inner + pos + ": " + color + self.trail(self.box[id(p)]))
-        self.footer_lines(out, key, inner, bool(e.block))
-        out.append(ind + "}")
-        return "\n".join(out)
+            w.lines(self.leading, p, inner, first=(k == 0))
+            w.newline(inner)
+            self.write_expr(p.pos, inner, w)
+            w.write(": ")
+            self.write_expr(p.color, inner, w)
+            w.write(self.trail(self.box[id(p)]))
+        w.lines(self.footer_lines, key, inner, bool(e.block))
+        w.newline(ind + "}")
+
+
+# Indentation deeper than this (16 levels) is not indented further.
+MAX_INDENT = 16 * len(INDENT)
+
+
+def _deeper(ind: str) -> str:
+    return ind + INDENT if len(ind) < MAX_INDENT else ind
+
+
+class _Writer:
+    """Text written piece by piece, knowing the column it has reached."""
+
+    def __init__(self, col: int):
+        self.parts: list[str] = []
+        self.col = col
+
+    def write(self, s: str):
+        self.parts.append(s)
+        nl = s.rfind("\n")
+        self.col = self.col + len(s) if nl < 0 else len(s) - nl - 1
+
+    def newline(self, s: str = ""):
+        self.parts.append("\n" + s)
+        self.col = len(s)
+
+    def lines(self, fill, *args, **kw):
+        """Each line that ``fill(out, *args)`` appends to a list, as its own line."""
+        out: list[str] = []
+        fill(out, *args, **kw)
+        for line in out:
+            self.newline(line)
+
+    def text(self) -> str:
+        return "".join(self.parts)
 
 
 def _span(tok):
