@@ -129,17 +129,7 @@ def same_graph(a: ir.Material, b: ir.Material) -> bool:
         return out
 
     tgt = {n: targets(n) for n in nodes}
-    intern: dict = {}
-    color = {n: intern.setdefault(("s", _signature(frag[n])), len(intern)) for n in nodes}
-    for _ in range(len(nodes)):
-        new = {}
-        for n in nodes:
-            sig = (color[n], tuple(t if t is None or t == "dangling" else color[t] for t in tgt[n]))
-            new[n] = intern.setdefault(sig, len(intern))
-        if len(set(new.values())) == len(set(color.values())):
-            color = new
-            break
-        color = new
+    color = _refined_colors(nodes, frag, tgt)
     count: dict = {}
     for n in nodes:
         k = (n[0], color[n])
@@ -193,6 +183,39 @@ def same_graph(a: ir.Material, b: ir.Material) -> bool:
             prev = order[i]
             used.discard(mapping.pop(prev))
     return True
+
+
+def _refined_colors(nodes, frag, tgt) -> dict:
+    """Colour refinement by outgoing links: nodes get the same colour when their
+    fields and what they link to, link by link and all the way down, are the
+    same.  One strongly connected component at a time, dependencies first, so
+    an acyclic graph (every graph that is not in error) is coloured in one pass
+    however deep it is; only the members of a cycle are refined round by round,
+    among themselves (a global round-by-round refinement would take as many
+    rounds as the graph is deep: quadratic)."""
+    from .passes.cycles import strongly_connected
+    succ = {n: [t for t in tgt[n] if t is not None and t != "dangling"] for n in nodes}
+    intern: dict = {}
+    color: dict = {}
+
+    def key(n, local):
+        return tuple(t if t is None or t == "dangling" else color[t] if t in color else local[t]
+                     for t in tgt[n])
+
+    for comp in strongly_connected(succ):
+        n = comp[0]
+        if len(comp) == 1 and n not in succ[n]:
+            color[n] = intern.setdefault(("dag", _signature(frag[n]), key(n, None)), len(intern))
+            continue
+        local = {n: intern.setdefault(("s", _signature(frag[n])), len(intern)) for n in comp}
+        for _ in range(len(comp)):
+            new = {n: intern.setdefault(("r", local[n], key(n, local)), len(intern)) for n in comp}
+            stable = len(set(new.values())) == len(set(local.values()))
+            local = new
+            if stable:
+                break
+        color.update(local)
+    return color
 
 
 # --------------------------------------------------------------------------- decompiling
