@@ -376,15 +376,18 @@ class _Decompiler:
     def name_bindings(self):
         taken = set(_RESERVED)
         self.names = {}
+        next_k: dict = {}    # base -> the suffix to try first (taken only grows: linear, not quadratic)
         for i in self.frags:
             if i not in self.bound:
                 continue
             f = self.frags[i]
             base = f.name if _usable_name(f.name) else _hint(f)
-            name, k = base, 1
+            k = next_k.get(base, 1)
+            name = base if k == 1 else f"{base}_{k}"
             while name in taken:
                 k += 1
                 name = f"{base}_{k}"
+            next_k[base] = k
             taken.add(name)
             self.names[i] = name
 
