@@ -1,7 +1,9 @@
 """The syntax tree of the material language, as the parser builds it.
 
 Nodes compare by identity (``eq=False``): a 10,000-term sum is a 10,000-deep
-tree, and structural equality or hashing would recurse through it.
+tree, and structural equality or hashing would recurse through it.  They have
+``__slots__``: a 16 MiB file holds a million of them.  (ImportDecl keeps a
+``__dict__``: the loader notes on it whether the import provided functions.)
 """
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ def join(a: Span, b: Span) -> Span:
     return Span(a.file, a.line, a.col, b.end_line, b.end_col)
 
 
-@dataclass(eq=False, repr=False, match_args=False)
+@dataclass(eq=False, repr=False, match_args=False, slots=True)
 class Number:
     """A number literal."""
     value: float
@@ -23,7 +25,7 @@ class Number:
     span: Span
 
 
-@dataclass(eq=False, repr=False, match_args=False)
+@dataclass(eq=False, repr=False, match_args=False, slots=True)
 class HexColor:
     """A #rrggbb colour literal."""
     rgb: tuple
@@ -31,21 +33,21 @@ class HexColor:
     span: Span
 
 
-@dataclass(eq=False, repr=False, match_args=False)
+@dataclass(eq=False, repr=False, match_args=False, slots=True)
 class String:
     """A string literal."""
     value: str
     span: Span
 
 
-@dataclass(eq=False, repr=False, match_args=False)
+@dataclass(eq=False, repr=False, match_args=False, slots=True)
 class Name:
     """A name: a binding, parameter or constant."""
     id: str
     span: Span
 
 
-@dataclass(eq=False, repr=False, match_args=False)
+@dataclass(eq=False, repr=False, match_args=False, slots=True)
 class Arg:
     """One argument of a call, positional or keyword."""
     keyword: Optional[str]
@@ -54,7 +56,7 @@ class Arg:
     keyword_span: Optional[Span] = None
 
 
-@dataclass(eq=False, repr=False, match_args=False)
+@dataclass(eq=False, repr=False, match_args=False, slots=True)
 class RampPointExpr:
     """One `position: colour` entry of a ramp block."""
     pos: "Expr"
@@ -62,7 +64,7 @@ class RampPointExpr:
     span: Span
 
 
-@dataclass(eq=False, repr=False, match_args=False)
+@dataclass(eq=False, repr=False, match_args=False, slots=True)
 class Call:
     """A call of a built-in or a function, with an optional ramp block."""
     func: str
@@ -72,7 +74,7 @@ class Call:
     span: Span
 
 
-@dataclass(eq=False, repr=False, match_args=False)
+@dataclass(eq=False, repr=False, match_args=False, slots=True)
 class BinOp:
     """`a + b`, `a - b`, `a * b` or `a / b`."""
     op: str                    # + - * /
@@ -82,21 +84,21 @@ class BinOp:
     op_span: Span
 
 
-@dataclass(eq=False, repr=False, match_args=False)
+@dataclass(eq=False, repr=False, match_args=False, slots=True)
 class Neg:
     """Unary minus."""
     operand: "Expr"
     span: Span
 
 
-@dataclass(eq=False, repr=False, match_args=False)
+@dataclass(eq=False, repr=False, match_args=False, slots=True)
 class Paren:
     """A parenthesised expression (kept for spans and the formatter)."""
     inner: "Expr"
     span: Span
 
 
-@dataclass(eq=False, repr=False, match_args=False)
+@dataclass(eq=False, repr=False, match_args=False, slots=True)
 class ListExpr:
     """A `[ ... ]` list (matrix entries)."""
     items: list
@@ -106,7 +108,7 @@ class ListExpr:
 Expr = Union[Number, HexColor, String, Name, Call, BinOp, Neg, Paren, ListExpr]
 
 
-@dataclass(eq=False, repr=False, match_args=False)
+@dataclass(eq=False, repr=False, match_args=False, slots=True)
 class Binding:
     """`name = expression` inside a material."""
     name: str
@@ -115,7 +117,7 @@ class Binding:
     span: Span
 
 
-@dataclass(eq=False, repr=False, match_args=False)
+@dataclass(eq=False, repr=False, match_args=False, slots=True)
 class OutputDecl:
     """`output label(front: ..., back: ...)`."""
     label: str
@@ -124,7 +126,7 @@ class OutputDecl:
     span: Span
 
 
-@dataclass(eq=False, repr=False, match_args=False)
+@dataclass(eq=False, repr=False, match_args=False, slots=True)
 class MaterialDecl:
     """`material name { ... }`."""
     name: str
@@ -133,7 +135,7 @@ class MaterialDecl:
     span: Span
 
 
-@dataclass(eq=False, repr=False, match_args=False)
+@dataclass(eq=False, repr=False, match_args=False, slots=True)
 class FnDecl:
     """`fn name(params) = expression`."""
     name: str
@@ -150,7 +152,7 @@ class ImportDecl:
     span: Span
 
 
-@dataclass(eq=False, repr=False, match_args=False)
+@dataclass(eq=False, repr=False, match_args=False, slots=True)
 class Comment:
     """A comment, kept for the formatter."""
     text: str
