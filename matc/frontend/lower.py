@@ -56,7 +56,7 @@ class Builder:
 
     _serial = 0
 
-    def __init__(self, scratch: bool = False):
+    def __init__(self, scratch: bool = False, on_full=None):
         Builder._serial += 1
         self.serial = Builder._serial     # thunk caches are keyed by this, never by id()
         self.fragments: dict[int, ir.Fragment] = {}
@@ -64,9 +64,14 @@ class Builder:
         self.scratch = scratch
         self.scratch_bindings: dict[str, int] = {}
         self.scratch_active: set = set()
+        # Called (and expected to raise) at the fragment past MAX_FRAGMENTS:
+        # functions expand inline, so a few lines can ask for 2**40 fragments.
+        self.on_full = on_full
 
     def add(self, frag: ir.Fragment) -> int:
         i = self.next_id
+        if i > ir.MAX_FRAGMENTS and self.on_full is not None:
+            self.on_full(self, frag)
         self.next_id += 1
         self.fragments[i] = frag
         return i
@@ -86,7 +91,8 @@ class MaterialLowering:
         self.decl = decl
         self.scope = scope
         self.diags = diags
-        self.main = Builder()
+        self.main = Builder(on_full=self.too_many)
+        self.too_big = False
         self.bindings: dict[str, A.Binding] = {}
         self.placeholder: dict[str, int] = {}
         self.resolved: dict[int, Optional[int]] = {}   # placeholder -> root id
@@ -121,6 +127,8 @@ class MaterialLowering:
                     self.drive(self.lower_binding(name))
                 except _Fail:
                     pass
+        if self.too_big:
+            return None
         frags = self.resolve()
         bindings = tuple(ir.Binding(n, self.root_of(n), b.name_span, self.uses[n])
                          for n, b in self.bindings.items() if self.root_of(n) is not None)
@@ -172,6 +180,15 @@ class MaterialLowering:
 
     def fail(self, code, message, span, notes=()):
         self.error(code, message, span, notes)
+        raise _Fail()
+
+    def too_many(self, bld: Builder, frag: ir.Fragment):
+        """E209 once, where the graph outgrows 16-bit ids; the material is then dropped."""
+        if not self.too_big:
+            self.too_big = True
+            what = "a constant here" if bld.scratch else f"material '{self.decl.name}'"
+            self.error("E209", f"{what} needs more than {ir.MAX_FRAGMENTS} fragments, the most 16-bit "
+                               "fragment ids can number (every call of a function expands in full)", frag.span)
         raise _Fail()
 
     # ------------------------------------------------------------------ members
@@ -513,7 +530,7 @@ class MaterialLowering:
             return (v, v, v)
         if isinstance(e0, A.HexColor):
             return e0.rgb
-        scratch = Builder(scratch=True)
+        scratch = Builder(scratch=True, on_full=self.too_many)
         root = yield (e, env, scratch)
         values: dict[int, tuple] = {}
         order = _topo(scratch.fragments, root)
