@@ -1,0 +1,239 @@
+"""Deep nesting and large inputs, through every construct and every stage.
+
+Each run is a real subprocess (as CI runs matc), bounded by a generous
+timeout that only catches hangs; nothing here asserts a duration.  What is
+asserted: a correct result or a diagnostic with a location, never an internal
+error, a traceback or a crashed interpreter."""
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from matc import ir
+from matc.limits import MAX_NESTING
+
+ROOT = Path(__file__).resolve().parent.parent
+GEO = 'geometry("map_u", "map_v", "")'
+
+
+def matc(*args, timeout=240):
+    env = {k: v for k, v in os.environ.items() if k != "MATC_DEBUG"}
+    env["PYTHONPATH"] = str(ROOT)
+    return subprocess.run([sys.executable, "-m", "matc", *map(str, args)], capture_output=True,
+                          cwd=ROOT, env=env, timeout=timeout)
+
+
+def text(r) -> str:
+    return (r.stdout + r.stderr).decode("utf-8", "replace")
+
+
+def assert_clean(r, ok=(0,)):
+    """Exit status in ``ok`` (or 1 with a located diagnostic), no internal error, no crash."""
+    out = text(r)
+    assert r.returncode >= 0, f"killed by signal {-r.returncode}"
+    assert "internal error" not in out and "Traceback" not in out and "RecursionError" not in out, out[-2000:]
+    if r.returncode not in ok:
+        assert r.returncode == 1, out[-2000:]
+        assert re.search(r":\d+:\d+: error: .*\[E\d{3}\]", out), out[-2000:]
+
+
+def _wrap(n, pre, post, core):
+    return pre * n + core + post * n
+
+
+def _material(expr, extra="", fns=""):
+    return f"{fns}material m {{\n    g = {GEO}\n{extra}    output color(front: {expr})\n}}\n"
+
+
+CONSTRUCTS = {
+    "parens": lambda n: _material(_wrap(n, "(", ")", "g")),
+    "unary-minus": lambda n: _material("- " * n + "g"),
+    "minus-parens": lambda n: _material(_wrap(n // 2, "-(", ")", "g")),
+    "builtin-call": lambda n: _material(_wrap(n, "min(", ", 2)", "g")),
+    "mix": lambda n: _material(_wrap(n, "mix(g, ", ", 0.5)", "g")),
+    "function-call": lambda n: _material(_wrap(n, "f(", ")", "g"), fns="fn f(x) = x * 0.5\n"),
+    "function-body": lambda n: _material("f(g)", fns="fn f(x) = " + _wrap(n, "max(", ", 0)", "x") + "\n"),
+    "function-chain": lambda n: _material(f"f{n}(g)", fns="fn f0(x) = x\n" + "".join(
+        f"fn f{i}(x) = f{i - 1}(x) + 0.5\n" for i in range(1, n + 1))),
+    "ramp-mapping": lambda n: _material(_wrap(n, "ramp(", ") { 0: 0  1: 1 }", "g")),
+    "ramp-point": lambda n: _material("ramp(g) { " + _wrap(n, "(", ")", "0.25") + ": #ffffff  1: 0 }"),
+    "matrix-entry": lambda n: _material("matrix(g, [" + ", ".join([_wrap(n, "(", ")", "1")] + ["0"] * 15) + "])"),
+    "sum-chain": lambda n: _material(" + ".join(["g"] * n)),
+    "sum-right": lambda n: _material(_wrap(n, "g + (", ")", "g")),
+    "difference-right": lambda n: _material(_wrap(n, "g - (", ")", "g")),
+    "product-right": lambda n: _material(_wrap(n, "g * (", ")", "g")),
+    "quotient-right": lambda n: _material(_wrap(n, "g / (", ")", "g")),
+    "binding-chain": lambda n: _material(f"x{n}", extra="    x0 = g\n" + "".join(
+        f"    x{i} = x{i - 1} * x{i - 1}\n" for i in range(1, n + 1))),
+}
+
+# Deep enough that any walk still recursing in Python outside matc.deep's big
+# stack (the default limit is 1000 frames) fails; small enough to stay quick.
+DEPTH = 1500
+
+
+def _commands(src: Path) -> dict:
+    j = src.with_suffix(".json")
+    return {
+        "lint": [["lint", src]],
+        "compile-bytes": [["compile", "-O0", src, "-o", src.with_suffix(".bin")]],
+        "compile-json": [["compile", "-O0", src, "-t", "json", "-o", j]],
+        "compile-glsl": [["compile", "-O0", src, "-t", "glsl", "-o", src.with_suffix(".glsl")]],
+        "import": [["compile", "-O0", src, "-t", "json", "-o", j], ["import", j, "-o", src.with_suffix(".imp.mat")]],
+        "fmt": [["fmt", src]],
+        "bake": [["bake", src, "--size", "4x4", "-o", src.with_suffix(".exr")]],
+    }
+
+
+@pytest.mark.parametrize("command", list(_commands(Path("x.mat"))))
+@pytest.mark.parametrize("construct", list(CONSTRUCTS))
+def test_deep_construct_through_every_command(tmp_path, construct, command):
+    src = tmp_path / "deep.mat"
+    src.write_text(CONSTRUCTS[construct](DEPTH), encoding="utf-8")
+    for args in _commands(src)[command]:
+        r = matc(*args)
+        assert_clean(r)
+        assert r.returncode == 0, text(r)[-2000:]
+    if command == "fmt":       # formatted, it still means the same and is a fixed point
+        assert matc("fmt", "--check", src).returncode == 0
+        assert matc("lint", src).returncode == 0
+    if command == "import":    # the imported source is readable and compiles
+        imported = src.with_suffix(".imp.mat").read_text(encoding="utf-8")
+        assert max(len(line) for line in imported.splitlines()) <= 200
+        assert matc("compile", "-O0", src.with_suffix(".imp.mat"), "-o", tmp_path / "again.bin").returncode == 0
+
+
+@pytest.mark.parametrize("construct", ["parens", "unary-minus", "builtin-call", "ramp-mapping", "matrix-entry"])
+def test_past_max_nesting_is_e109_at_the_token(tmp_path, construct):
+    src = tmp_path / "deeper.mat"
+    src.write_text(CONSTRUCTS[construct](MAX_NESTING + 5), encoding="utf-8")
+    for args in (["lint", "-f", "json", src], ["compile", src, "-o", tmp_path / "o.bin"], ["fmt", "--check", src]):
+        r = matc(*args)
+        assert r.returncode == 1, text(r)[-500:]
+        assert "E109" in text(r) and "internal error" not in text(r)
+    diags = json.loads(matc("lint", "-f", "json", src).stdout)["diagnostics"]
+    assert [d["code"] for d in diags] == ["E109"]
+    assert diags[0]["location"]["line"] == 3 and diags[0]["location"]["column"] > MAX_NESTING
+
+
+def test_parens_at_max_nesting_compile_and_format(tmp_path):
+    src = tmp_path / "limit.mat"
+    src.write_text(CONSTRUCTS["parens"](MAX_NESTING - 2), encoding="utf-8")
+    r = matc("compile", src, "-o", tmp_path / "o.bin")
+    assert_clean(r)
+    assert r.returncode == 0
+    r = matc("fmt", src)
+    assert_clean(r)
+    assert r.returncode == 0 and matc("lint", src).returncode == 0
+
+
+def test_min_nested_80000_deep_is_a_diagnostic(tmp_path):
+    """80,000 nested min() are 80,002 fragments: E209, found while lowering."""
+    src = tmp_path / "min.mat"
+    src.write_text("material m {\n    output color(front: " + "min(" * 80_000 + "0.5" + ", 1)" * 80_000 + ")\n}\n")
+    r = matc("lint", "-f", "json", src)
+    assert_clean(r, ok=(1,))
+    diags = json.loads(r.stdout)["diagnostics"]
+    assert [d["code"] for d in diags] == ["E209"] and diags[0]["location"]["line"] == 2
+
+
+def test_binding_chain_is_not_nesting(tmp_path):
+    """55,000 bindings x_i = x_(i-1) * x_(i-1): 55,001 fragments, nothing nested."""
+    src = tmp_path / "chain.mat"
+    src.write_text(CONSTRUCTS["binding-chain"](55_000), encoding="utf-8")
+    r = matc("compile", "-O0", src, "-t", "json", "-o", tmp_path / "chain.json")
+    assert_clean(r)
+    assert r.returncode == 0, text(r)[-1000:]
+    graph = json.loads((tmp_path / "chain.json").read_text())
+    assert len(graph["materials"][0]["fragments"]) == 55_002     # geometry, 55,000 products, output
+
+
+def test_exponential_function_expansion_is_refused_quickly(tmp_path):
+    """Each function calls the previous twice: 2**40 fragments if expanded."""
+    fns = "fn f0(x) = x\n" + "".join(f"fn f{i}(x) = f{i - 1}(x) + f{i - 1}(x)\n" for i in range(1, 41))
+    src = tmp_path / "expo.mat"
+    src.write_text(fns + f"material m {{\n    output color(front: f40({GEO}))\n}}\n"
+                   "material k {\n    output color(front: min(0.5, f40(1)))\n}\n", encoding="utf-8")
+    r = matc("lint", "-f", "json", src, timeout=120)
+    assert_clean(r, ok=(1,))
+    diags = json.loads(r.stdout)["diagnostics"]
+    assert [d["code"] for d in diags] == ["E209", "E209"] and all(d["location"] for d in diags)
+
+
+def _nested_clamps_json(n: int) -> str:
+    frags = [{"id": 1, "fragment": "geometry", "layer_r": "map_u", "layer_g": "map_v", "layer_b": ""}]
+    frags += [{"id": i, "fragment": "clamp", "min": True, "red": 0.5, "green": 0.5, "blue": 0.5, "data": i - 1}
+              for i in range(2, n + 2)]
+    frags.append({"id": n + 2, "fragment": "output", "label": "color", "front": n + 1, "back": None})
+    return json.dumps({"format": "matc-graph", "version": 1, "materials": [{"name": "m", "fragments": frags}]})
+
+
+@pytest.mark.parametrize("n", [200, 5000])
+def test_import_of_nested_clamps_is_readable_and_compiles_back(tmp_path, n):
+    j = tmp_path / "clamps.json"
+    j.write_text(_nested_clamps_json(n))
+    out = tmp_path / "clamps.mat"
+    r = matc("import", j, "-o", out)
+    assert_clean(r)
+    assert r.returncode == 0, text(r)[-1000:]
+    lines = out.read_text(encoding="utf-8").splitlines()
+    assert max(len(line) for line in lines) <= 100
+    assert max(len(line) - len(line.lstrip()) for line in lines) <= 64
+    again = tmp_path / "again.json"
+    assert matc("compile", "-O0", out, "-t", "json", "-o", again).returncode == 0
+    assert len(json.loads(again.read_text())["materials"][0]["fragments"]) == n + 2
+
+
+def test_fmt_of_deep_min_is_linear(tmp_path):
+    """10,000 nested min(): the layout is bounded by the input's size, not its square."""
+    src = tmp_path / "min.mat"
+    src.write_text("material m {\n    output color(front: " + "min(" * 10_000 + "0.5" + ", 1)" * 10_000 + ")\n}\n")
+    size = src.stat().st_size
+    r = matc("fmt", src, timeout=120)
+    assert_clean(r)
+    assert r.returncode == 0
+    out = src.read_text()
+    assert len(out) < 100 * size
+    assert max(len(line) - len(line.lstrip()) for line in out.splitlines()) <= 64
+    assert matc("fmt", "--check", src, timeout=120).returncode == 0
+
+
+_RSS = """
+import resource, subprocess, sys
+r = subprocess.run([sys.executable, "-m", "matc", "compile", sys.argv[1], "-o", sys.argv[2]])
+ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+print(r.returncode, ru.ru_maxrss)
+"""
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="resource is POSIX")
+def test_many_functions_compile_in_memory_proportional_to_the_input(tmp_path):
+    """2 MiB of `fn fN() = N` (the limit is 16 MiB; 16 MiB measured ~700 MB peak)."""
+    src = tmp_path / "fns.mat"
+    lines, size, i = [], 0, 0
+    while size < 2 * 1024 * 1024:
+        lines.append(f"fn f{i}() = {i}\n")
+        size += len(lines[-1])
+        i += 1
+    src.write_text("".join(lines) + "material m {\n    output color(front: f1())\n}\n")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    r = subprocess.run([sys.executable, "-c", _RSS, src, tmp_path / "o.bin"], capture_output=True,
+                       env=env, cwd=ROOT, timeout=240)
+    status, peak_kib = map(int, r.stdout.split())
+    assert status == 0, r.stderr.decode()[-500:]
+    assert peak_kib < 100 * 2 * 1024 + 64 * 1024     # under 100 bytes of memory per byte of input, + start-up
+
+
+def test_many_materials_lint(tmp_path):
+    src = tmp_path / "many.mat"
+    src.write_text("".join(f"material m{i} {{\n    unused = 1\n    output color(front: {i})\n}}\n"
+                           for i in range(5000)))
+    r = matc("lint", "-f", "json", src)
+    assert_clean(r, ok=(0,))
+    assert len(json.loads(r.stdout)["diagnostics"]) >= 50
