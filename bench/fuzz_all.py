@@ -4,7 +4,8 @@ every run must keep (README "Exit status"; issue 8):
 - no exception escapes ``matc.cli.main`` but SystemExit, and the status is 0, 1 or 2;
 - no ``internal error``, no traceback, no MemoryError (the worker runs under
   RLIMIT_AS, --memory-gib, default 4);
-- bounded output: stdout + stderr + output files <= 64 KiB + 32 x input bytes
+- bounded output: diagnostics <= 64 KiB + 32 x input bytes, everything written
+  (compiled outputs included) <= 64 KiB + 256 x input bytes
   (tests/robust_support.py says why);
 - no raw control character (ESC, BEL, C1...) on stderr, nor on stdout where
   it is text; no value of the process environment in any output;

@@ -29,6 +29,11 @@ ROOT = Path(__file__).resolve().parent.parent
 #: quadratic (a diagnostic that echoes the whole input per finding).
 FIXED_OUTPUT_BYTES = 64 * 1024
 OUTPUT_BYTES_PER_INPUT_BYTE = 32
+#: What a compiled output (bytes, JSON, GLSL, imported source) may add per input
+#: byte: one source byte can be one fragment (each '-' of '----x' is a
+#: negation), and one fragment is ~47 bytes on the wire and ~200 in JSON or
+#: GLSL.  Still linear; diagnostics on stderr keep the tighter bound above.
+DATA_BYTES_PER_INPUT_BYTE = 256
 #: Longest line a diagnostic may print: a message with a few shown values
 #: (matc.limits.MAX_SHOWN_CHARS each) or an excerpt (MAX_EXCERPT_CHARS) is far
 #: below; a source line echoed whole is not.
@@ -43,7 +48,13 @@ _RAW_CONTROL = re.compile(rb"[\x00-\x08\x0b-\x1f\x7f]|\xc2[\x80-\x9f]")  # C0 bu
 
 
 def output_bound(input_bytes: int) -> int:
+    """Bound on diagnostics (stderr)."""
     return FIXED_OUTPUT_BYTES + OUTPUT_BYTES_PER_INPUT_BYTE * input_bytes
+
+
+def data_bound(input_bytes: int) -> int:
+    """Bound on everything a run writes, compiled outputs included."""
+    return FIXED_OUTPUT_BYTES + DATA_BYTES_PER_INPUT_BYTE * input_bytes
 
 
 class Capped(io.BytesIO):
@@ -238,8 +249,10 @@ def problems(run: Run, input_bytes: int = 0, extra_output: int = 0, check_stdout
     if "Traceback (most recent call last)" in text:
         found.append(("traceback", _excerpt(text, "Traceback")))
     total = run.out_written + run.err_written + extra_output
-    if total > output_bound(input_bytes):
+    if total > data_bound(input_bytes):
         found.append(("unbounded", f"{total} bytes of output for {input_bytes} bytes of input"))
+    elif run.err_written + (run.out_written if diagnostics_on_stdout else 0) > output_bound(input_bytes):
+        found.append(("unbounded", f"{total} bytes of diagnostics for {input_bytes} bytes of input"))
     for name, data in [("stderr", run.err)] + ([("stdout", run.out)] if diagnostics_on_stdout else []):
         longest = max((len(line) for line in data.split(b"\n")), default=0)
         if longest > MAX_LINE_BYTES:
