@@ -91,6 +91,12 @@ def _identity(path) -> Optional[tuple[int, int]]:
     return st.st_dev, st.st_ino
 
 
+def forget_inputs() -> None:
+    """Start a new run: no file is an input yet.  (A file of an earlier run in
+    the same process may have been deleted and its inode number reused.)"""
+    _inputs.clear()
+
+
 def note_input(path) -> None:
     """Remember that this run reads ``path`` (it may then never be an output)."""
     if path in (None, "-"):

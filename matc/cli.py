@@ -61,7 +61,9 @@ def cli():
 
 
 def main(argv=None):
-    from . import streams
+    from . import atomic, report, streams
+    atomic.forget_inputs()      # each run's state starts empty, in-process runs too
+    report.forget_sources()
     streams.setup()
     rc = _run(argv)
     try:

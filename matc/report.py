@@ -25,6 +25,14 @@ _SOURCES: dict[str, str] = {}
 _LINE_INDEX: dict[str, list[int]] = {}
 
 
+def forget_sources() -> None:
+    """Drop every remembered text: each run (of the CLI, or of the library in a
+    long-lived process) starts with none, so one run's file never shows in the
+    next run's excerpts and memory does not grow."""
+    _SOURCES.clear()
+    _LINE_INDEX.clear()
+
+
 def remember_source(path: str, text: str) -> None:
     """Keep the text of a file (or of stdin) so carets can be drawn under it.
     Only text sources are remembered: a binary stream has no lines to show."""

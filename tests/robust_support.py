@@ -104,9 +104,7 @@ def forget_sources() -> None:
     """Empty matc's cache of source texts (kept for carets), so that one run's
     file cannot leak into the next run's excerpts and memory stays flat."""
     from matc import report
-    cache = getattr(report, "_SOURCES", None)
-    if isinstance(cache, dict):
-        cache.clear()
+    report.forget_sources()
 
 
 def run_inprocess(argv, stdin: bytes = b"") -> Run:

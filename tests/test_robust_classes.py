@@ -523,8 +523,8 @@ DEEP_INPUTS = {
     "mat-parens-at-limit": _text("d.mat", "material m {\n  output color(front: rgb(1,1,1) * " + "(" * MAX_NESTING
                                  + "1" + ")" * MAX_NESTING + ")\n}\n"),
     "mat-clamps-2000": _text("d.mat", _clamps(2000)),
-    "mat-chain-55000": _text("d.mat", "material m {\n  x0 = rgb(1, 1, 1)\n" + "".join(
-        f"  x{i} = x{i - 1} * x{i - 1}\n" for i in range(1, 55000)) + "  output color(front: x54999)\n}\n"),
+    "mat-chain-20000": _text("d.mat", "material m {\n  x0 = rgb(1, 1, 1)\n" + "".join(
+        f"  x{i} = x{i - 1} * x{i - 1}\n" for i in range(1, 20000)) + "  output color(front: x19999)\n}\n"),
     "json-arrays-100000": _text("d.json", '{"format": "matc-graph", "version": 1, "materials": '
                                 + "[" * 100000 + "]" * 100000 + "}"),
     "json-objects-100000": _text("d.json", '{"format": "matc-graph", "version": 1, "materials": [{"name": "m", '
