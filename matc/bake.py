@@ -325,6 +325,10 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
     t0 = time.perf_counter()
     meta = metadata(material, settings, context, source_sha256)
     const = _Constancy()
+    # Imported before the write starts: inside it a signal raises Interrupted at
+    # any bytecode, and one raised while the binding builds its enums at import
+    # time aborts the process (nanobind "critical error") instead of unwinding.
+    import OpenImageIO  # noqa: F401
     # atomic_path: E900 naming ``path`` for what cannot be written; the temporary
     # file goes on any exception and on SIGTERM, SIGINT and SIGHUP.
     with atomic_path(path) as tmp:

@@ -10,6 +10,7 @@ findings at or above --fail-on); 2 usage errors, unreadable/unwritable files
 """
 from __future__ import annotations
 
+import contextlib
 import importlib
 import importlib.util
 import os
@@ -74,6 +75,15 @@ def main(argv=None):
         streams.silence_stdout()
         _error(f"cannot write standard output: {e.strerror or e}")
         rc = EXIT_TROUBLE
+    if rc > 128 and argv is None:
+        # Interrupted (128 + the signal), as the program rather than called
+        # in-process: the temporary file is already removed, so end now.
+        # Exiting normally would wait for worker threads to finish the rest
+        # of a bake and let OpenImageIO's binding print "leaked instances".
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(rc)
     sys.exit(rc)
 
 
