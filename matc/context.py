@@ -121,6 +121,11 @@ class BakeContext:
 def normalize(v, what: str = "vector") -> Vec3:
     x, y, z = (float(c) for c in v)
     n = math.sqrt(x * x + y * y + z * z)
+    big = max(abs(x), abs(y), abs(z))
+    if not (n > 0.0 and math.isfinite(n)) and 0.0 < big < math.inf:
+        # the squares overflowed or underflowed: (1e200, 0, 0) is a direction too
+        x, y, z = x / big, y / big, z / big
+        n = math.sqrt(x * x + y * y + z * z)
     if not (n > 0.0 and math.isfinite(n)):
         raise MatcError([diag("E901", f"the {what} ({x:g}, {y:g}, {z:g}) has no direction; "
                                       f"give three finite numbers, not all zero")])

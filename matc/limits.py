@@ -52,3 +52,7 @@ STALE_TEMP_SECONDS = 3600
 MAX_VML_BITMAP_VALUES = 1 << 28
 #: Fragment ids a VML diagnostic lists when it says which a material has.
 MAX_LISTED_IDS = 20
+#: Nesting of arrays and objects in a JSON input (matc JSON, scene files).  A
+#: real document nests five levels; the bound keeps every JSON reader off
+#: Python's recursion limit (json.loads recurses, in C).
+MAX_JSON_DEPTH = 64

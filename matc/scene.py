@@ -25,15 +25,19 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
+import re
 from dataclasses import dataclass, field
+from json.decoder import scanstring
 from typing import Mapping, Optional
 
 from .context import (DEFAULT_LAYERS, BakeContext, Environment, LightSource, POINT_LAYERS,
                       normalize)
 from .diagnostics import Diagnostic, MatcError, dedupe, diag
-from .ir import Alternative, Geometry, Material, Output, Texture, remap_refs
-from .limits import MAX_TEXT_BYTES
+from .display import display, display_path
+from .ir import NO_NODE, Alternative, Geometry, Material, Output, Span, Texture, remap_refs
+from .limits import MAX_JSON_DEPTH, MAX_TEXT_BYTES
 
 SIDES = ("front", "back")
 
@@ -87,37 +91,93 @@ class Scene:
 
 
 class _Bad(Exception):
-    pass
+    """What is wrong, and where: ``at`` is the path of keys and indices to the
+    offending value (a JSON pointer as a tuple), so it can be given a line:col."""
+
+    def __init__(self, message: str, at: tuple = ()):
+        super().__init__(message)
+        self.at = tuple(at)
 
 
-def _num(v, where):
+def _name(at: tuple) -> str:
+    """``lights[0].direction``: the value at ``at`` as the messages name it."""
+    out = ""
+    for part in at:
+        out += f"[{part}]" if isinstance(part, int) else ("." if out else "") + display(str(part))
+    return out or "the scene"
+
+
+def _kind(v) -> str:
+    """What a JSON value is, in a few words (never the whole value: it may be huge)."""
+    if v is None or isinstance(v, bool):
+        return json.dumps(v)
+    if isinstance(v, str):
+        return f"the string \"{display(v)}\""
+    if isinstance(v, (int, float)):
+        return "a number"
+    return "an object" if isinstance(v, dict) else "an array"
+
+
+def _num(v, at, finite: bool = False) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise _Bad(f"{where} must be a number, not {json.dumps(v)}")
-    return float(v)
+        raise _Bad(f"{_name(at)} must be a number, not {_kind(v)}", at)
+    try:
+        x = float(v)
+    except OverflowError:                 # an integer of hundreds of digits: as 1e400 reads
+        x = math.inf if v > 0 else -math.inf
+    if finite and not math.isfinite(x):
+        raise _Bad(f"{_name(at)} must be a finite number; this one is beyond the range of a double", at)
+    return x
 
 
-def _vec3(v, where):
+def _vec3(v, at, finite: bool = False):
     if not isinstance(v, list) or len(v) != 3:
-        raise _Bad(f"{where} must be a list of three numbers")
-    return tuple(_num(x, f"{where}[{i}]") for i, x in enumerate(v))
+        raise _Bad(f"{_name(at)} must be a list of three numbers", at)
+    return tuple(_num(x, (*at, i), finite) for i, x in enumerate(v))
 
 
-def _color(v, where):
-    return (_num(v, where),) * 3 if isinstance(v, (int, float)) and not isinstance(v, bool) else _vec3(v, where)
+def _color(v, at):
+    """A colour of a light, the environment or an animation: finite numbers."""
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        return (_num(v, at, finite=True),) * 3
+    return _vec3(v, at, finite=True)
 
 
-def _obj(v, where, keys):
+def _direction(v, at, what: str):
+    try:
+        return normalize(_vec3(v, at, finite=True), what)
+    except MatcError as e:               # all zeros
+        raise _Bad(e.diagnostics[0].message, at) from None
+
+
+def _node_id(node, at) -> int:
+    """A bitmap node id: an integer (or a string of digits) below NO_NODE."""
+    n = None
+    if isinstance(node, int) and not isinstance(node, bool):
+        n = node
+    elif isinstance(node, float) and node.is_integer():
+        n = int(node)
+    elif isinstance(node, str) and node.isascii() and node.isdigit() and len(node) <= 10:
+        n = int(node)
+    if n is None or not 0 <= n < NO_NODE:
+        shown = _kind(node) if not isinstance(node, (int, float)) or isinstance(node, bool) else "the number"
+        raise _Bad(f"bitmaps: {shown} is not a node id (an integer from 0 to {NO_NODE - 1})", at)
+    return n
+
+
+def _obj(v, at, keys):
     if not isinstance(v, dict):
-        raise _Bad(f"{where} must be an object")
+        raise _Bad(f"{_name(at)} must be an object", at)
     extra = sorted(set(v) - set(keys))
     if extra:
-        raise _Bad(f"{where} has unknown key '{extra[0]}' (allowed: {', '.join(keys)})")
+        raise _Bad(f"{_name(at)} has unknown key '{display(extra[0])}' (allowed: {', '.join(keys)})",
+                   (*at, extra[0]))
     return v
 
 
-def _file(base: str, p, where) -> str:
+def _file(base: str, p, at) -> str:
     if not isinstance(p, str) or not p:
-        raise _Bad(f"{where} must be a file name")
+        raise _Bad(f"{_name(at)} must be a file name", at)
     return p if os.path.isabs(p) else os.path.normpath(os.path.join(base, p))
 
 
@@ -125,163 +185,340 @@ _KEYS = ("$schema", "version", "outputs", "layers", "bitmaps", "alternative", "a
          "environment", "normal", "view", "up", "time", "animations")
 
 
-def parse_scene(data, path: str = "<scene>") -> Scene:
-    """A Scene from decoded JSON; raises MatcError(E702) naming what is wrong."""
-    base = os.path.dirname(os.path.abspath(path)) if not path.startswith("<") else os.getcwd()
+def parse_scene(data, path: str = "<scene>", text: Optional[str] = None) -> Scene:
+    """A Scene from decoded JSON; raises MatcError(E702) naming what is wrong.
+    ``text``: the JSON it was decoded from, so the error can point into it."""
     try:
-        d = _obj(data, "the scene", _KEYS)
-        if d.get("version", 1) != 1:
-            raise _Bad(f"version {json.dumps(d.get('version'))} is not one this matc reads (1)")
-        kw: dict = {"path": path}
-        if "outputs" in d:
-            o = d["outputs"]
-            if isinstance(o, list):
-                if not all(isinstance(x, str) for x in o):
-                    raise _Bad("outputs must list output labels (strings)")
-                kw["outputs"] = {x: frozenset(SIDES) for x in o}
-            elif isinstance(o, dict):
-                outs = {}
-                for label, sides in o.items():
-                    if not isinstance(sides, list) or not all(s in SIDES for s in sides):
-                        raise _Bad(f"outputs.{label} must list sides (\"front\", \"back\")")
-                    outs[label] = frozenset(sides)
-                kw["outputs"] = outs
-            else:
-                raise _Bad("outputs must be a list of labels or an object label -> sides")
-        if "layers" in d:
-            la = d["layers"]
-            if isinstance(la, list):
-                if not all(isinstance(x, str) and x for x in la):
-                    raise _Bad("layers must list layer names")
-                kw["layers"] = {x: None for x in la}
-            elif isinstance(la, dict):
-                layers = {}
-                for name, src in la.items():
-                    where = f"layers.{name}"
-                    if src is None:
-                        layers[name] = None
-                    elif isinstance(src, str):
-                        if src not in POINT_LAYERS:
-                            raise _Bad(f"{where}: '{src}' is not a layer source ({', '.join(POINT_LAYERS)})")
-                        layers[name] = src
-                    elif isinstance(src, (int, float)) and not isinstance(src, bool):
-                        layers[name] = (float(src),)
-                    else:
-                        layers[name] = _vec3(src, where)
-                kw["layers"] = layers
-            else:
-                raise _Bad("layers must be a list of names or an object name -> source")
-        if "bitmaps" in d:
-            b = d["bitmaps"]
-            bitmaps = {}
-            items = [(x, None) for x in b] if isinstance(b, list) else list(b.items()) if isinstance(b, dict) \
-                else None
-            if items is None:
-                raise _Bad("bitmaps must be a list of node ids or an object node id -> image file")
-            for node, f in items:
-                try:
-                    nid = int(node)
-                except (TypeError, ValueError):
-                    raise _Bad(f"bitmaps: '{node}' is not a node id")
-                bitmaps[nid] = None if f is None else _file(base, f, f"bitmaps.{node}")
-            kw["bitmaps"] = bitmaps
-        if "alternative" in d:
-            if d["alternative"] not in ("a", "b", "auto"):
-                raise _Bad("alternative must be \"a\", \"b\" or \"auto\"")
-            kw["alternative"] = d["alternative"]
-        if "alternatives" in d:
-            alts = _obj(d["alternatives"], "alternatives", d["alternatives"] if isinstance(d["alternatives"], dict) else ())
-            for k, v in alts.items():
-                if v not in ("a", "b"):
-                    raise _Bad(f"alternatives.{k} must be \"a\" or \"b\"")
-            kw["alternatives"] = dict(alts)
-        if "lights" in d:
-            if not isinstance(d["lights"], list):
-                raise _Bad("lights must be a list")
-            lights = []
-            for i, l in enumerate(d["lights"]):
-                where = f"lights[{i}]"
-                l = _obj(l, where, ("type", "direction", "position", "color"))
-                kind = l.get("type", "directional")
-                if kind == "directional":
-                    vec = normalize(_vec3(l.get("direction", [0, 0, 1]), f"{where}.direction"), "light direction")
-                elif kind == "point":
-                    if "position" not in l:
-                        raise _Bad(f"{where}: a point light needs a position")
-                    vec = _vec3(l["position"], f"{where}.position")
-                else:
-                    raise _Bad(f"{where}.type must be \"directional\" or \"point\"")
-                lights.append(LightSource(kind, vec, _color(l.get("color", [1, 1, 1]), f"{where}.color")))
-            kw["lights"] = tuple(lights)
-        if "environment" in d:
-            e = _obj(d["environment"], "environment", ("type", "color", "zenith", "ground", "file"))
-            kind = e.get("type", "uniform")
-            if kind == "uniform":
-                env = Environment("uniform", color=_color(e.get("color", 0.2), "environment.color"))
-            elif kind == "sky":
-                env = Environment("sky", zenith=_color(e.get("zenith", [0.6, 0.7, 0.9]), "environment.zenith"),
-                                  ground=_color(e.get("ground", [0.2, 0.18, 0.15]), "environment.ground"))
-            elif kind == "image":
-                env = Environment("image", file=_file(base, e.get("file"), "environment.file"))
-            else:
-                raise _Bad("environment.type must be \"uniform\", \"sky\" or \"image\"")
-            kw["environment"] = env
-        for name in ("normal", "view", "up"):
-            if name in d:
-                kw[name] = normalize(_vec3(d[name], name), name)
-        if "time" in d:
-            kw["time"] = _num(d["time"], "time")
-        if "animations" in d:
-            an = d["animations"]
-            if not isinstance(an, dict):
-                raise _Bad("animations must be an object label -> value")
-            kw["animations"] = {k: _color(v, f"animations.{k}") for k, v in an.items()}
-        return Scene(**kw)
+        _check_strings(data, text)
+        return Scene(**_scene_fields(data, path))
     except _Bad as e:
-        raise MatcError([diag("E702", f"{path}: {e}")])
-    except MatcError as e:
-        raise MatcError([diag("E702", f"{path}: {d.message}") for d in e.diagnostics])
+        span = _locate(text, e.at, path) if text is not None else None
+        raise MatcError([diag("E702", str(e) if span else f"{display_path(path)}: {e}", span)]) from None
+
+
+def _scene_fields(d, path: str) -> dict:
+    base = os.path.dirname(os.path.abspath(path)) if not path.startswith("<") else os.getcwd()
+    d = _obj(d, (), _KEYS)
+    version = d.get("version", 1)
+    if isinstance(version, bool) or version != 1:
+        raise _Bad(f"version {_kind(version) if not isinstance(version, (int, float)) else version} is not "
+                   "one this matc reads (1)", ("version",))
+    kw: dict = {"path": path}
+    if "outputs" in d:
+        kw["outputs"] = _outputs(d["outputs"])
+    if "layers" in d:
+        kw["layers"] = _layers(d["layers"])
+    if "bitmaps" in d:
+        kw["bitmaps"] = _bitmaps(d["bitmaps"], base)
+    if "alternative" in d:
+        if d["alternative"] not in ("a", "b", "auto"):
+            raise _Bad("alternative must be \"a\", \"b\" or \"auto\"", ("alternative",))
+        kw["alternative"] = d["alternative"]
+    if "alternatives" in d:
+        alts = d["alternatives"]
+        _obj(alts, ("alternatives",), alts if isinstance(alts, dict) else ())
+        for k, v in alts.items():
+            if v not in ("a", "b"):
+                raise _Bad(f"{_name(('alternatives', k))} must be \"a\" or \"b\"", ("alternatives", k))
+        kw["alternatives"] = dict(alts)
+    if "lights" in d:
+        kw["lights"] = _lights(d["lights"])
+    if "environment" in d:
+        kw["environment"] = _environment(d["environment"], base)
+    for name in ("normal", "view", "up"):
+        if name in d:
+            kw[name] = _direction(d[name], (name,), name)
+    if "time" in d:
+        kw["time"] = _num(d["time"], ("time",), finite=True)
+    if "animations" in d:
+        an = d["animations"]
+        if not isinstance(an, dict):
+            raise _Bad("animations must be an object label -> value", ("animations",))
+        kw["animations"] = {k: _color(v, ("animations", k)) for k, v in an.items()}
+    return kw
+
+
+def _outputs(o) -> dict:
+    if isinstance(o, list):
+        for i, x in enumerate(o):
+            if not isinstance(x, str):
+                raise _Bad("outputs must list output labels (strings)", ("outputs", i))
+        return {x: frozenset(SIDES) for x in o}
+    if not isinstance(o, dict):
+        raise _Bad("outputs must be a list of labels or an object label -> sides", ("outputs",))
+    outs = {}
+    for label, sides in o.items():
+        if not isinstance(sides, list) or not all(s in SIDES for s in sides):
+            raise _Bad(f"{_name(('outputs', label))} must list sides (\"front\", \"back\")", ("outputs", label))
+        outs[label] = frozenset(sides)
+    return outs
+
+
+def _layers(la) -> dict:
+    if isinstance(la, list):
+        for i, x in enumerate(la):
+            if not (isinstance(x, str) and x):
+                raise _Bad("layers must list layer names", ("layers", i))
+        return {x: None for x in la}
+    if not isinstance(la, dict):
+        raise _Bad("layers must be a list of names or an object name -> source", ("layers",))
+    layers = {}
+    for name, src in la.items():
+        at = ("layers", name)
+        if src is None:
+            layers[name] = None
+        elif isinstance(src, str):
+            if src not in POINT_LAYERS:
+                raise _Bad(f"{_name(at)}: '{display(src)}' is not a layer source ({', '.join(POINT_LAYERS)})", at)
+            layers[name] = src
+        elif isinstance(src, (int, float)) and not isinstance(src, bool):
+            layers[name] = (_num(src, at),)       # any number: a layer stands for surface values
+        else:
+            layers[name] = _vec3(src, at)
+    return layers
+
+
+def _bitmaps(b, base: str) -> dict:
+    if isinstance(b, list):
+        return {_node_id(x, ("bitmaps", i)): None for i, x in enumerate(b)}
+    if not isinstance(b, dict):
+        raise _Bad("bitmaps must be a list of node ids or an object node id -> image file", ("bitmaps",))
+    return {_node_id(node, ("bitmaps", node)): None if f is None else _file(base, f, ("bitmaps", node))
+            for node, f in b.items()}
+
+
+def _lights(ls) -> tuple:
+    if not isinstance(ls, list):
+        raise _Bad("lights must be a list", ("lights",))
+    lights = []
+    for i, l in enumerate(ls):
+        at = ("lights", i)
+        l = _obj(l, at, ("type", "direction", "position", "color"))
+        kind = l.get("type", "directional")
+        if kind == "directional":
+            vec = _direction(l.get("direction", [0, 0, 1]), (*at, "direction"), "light direction")
+        elif kind == "point":
+            if "position" not in l:
+                raise _Bad(f"{_name(at)}: a point light needs a position", at)
+            vec = _vec3(l["position"], (*at, "position"), finite=True)
+        else:
+            raise _Bad(f"{_name(at)}.type must be \"directional\" or \"point\"", (*at, "type"))
+        lights.append(LightSource(kind, vec, _color(l.get("color", [1, 1, 1]), (*at, "color"))))
+    return tuple(lights)
+
+
+def _environment(e, base: str) -> Environment:
+    at = ("environment",)
+    e = _obj(e, at, ("type", "color", "zenith", "ground", "file"))
+    kind = e.get("type", "uniform")
+    if kind == "uniform":
+        return Environment("uniform", color=_color(e.get("color", 0.2), (*at, "color")))
+    if kind == "sky":
+        return Environment("sky", zenith=_color(e.get("zenith", [0.6, 0.7, 0.9]), (*at, "zenith")),
+                           ground=_color(e.get("ground", [0.2, 0.18, 0.15]), (*at, "ground")))
+    if kind == "image":
+        return Environment("image", file=_file(base, e.get("file"), (*at, "file")))
+    raise _Bad("environment.type must be \"uniform\", \"sky\" or \"image\"", (*at, "type"))
+
+
+_SURROGATE = re.compile("[\ud800-\udfff]")
+_SURROGATE_ESCAPE = re.compile(r"\\u[dD][89a-fA-F]")
+
+
+def _check_strings(data, text: Optional[str]) -> None:
+    """Refuse a lone surrogate (``"\\ud800"``) in any key or string: it is not
+    text, and no file name, terminal or encoder takes it.  Only a text with such
+    an escape is walked (without one, json.loads cannot make a surrogate)."""
+    if text is not None and not _SURROGATE_ESCAPE.search(text):
+        return
+    stack = [(data, ())]
+    while stack:
+        v, at = stack.pop()
+        if isinstance(v, str):
+            if _SURROGATE.search(v):
+                raise _Bad(f"{_name(at)} holds a lone surrogate escape (\\ud800 to \\udfff), which is not text", at)
+        elif isinstance(v, dict):
+            for k, x in v.items():
+                if _SURROGATE.search(k):
+                    raise _Bad(f"a key of {_name(at)} holds a lone surrogate escape, which is not text", (*at, k))
+                stack.append((x, (*at, k)))
+        elif isinstance(v, list):
+            stack.extend((x, (*at, i)) for i, x in enumerate(v))
 
 
 def load_scene(path: str) -> Scene:
     """Read and check a scene file; raises MatcError(E702)."""
     from .inputs import ReadError, read_file
+    from .report import remember_source
     try:
         raw = read_file(path, MAX_TEXT_BYTES)
     except ReadError as e:       # "cannot read NAME: why"
         raise MatcError([diag("E702", str(e).replace("cannot read ", "cannot read scene ", 1))])
+    raw = raw[3:] if raw.startswith(b"\xef\xbb\xbf") else raw     # a byte-order mark is not JSON
     try:
-        data = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, ValueError) as e:
-        raise MatcError([diag("E702", f"{path} is not JSON: {e}")])
-    return parse_scene(data, path)
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        remember_source(path, raw.decode("utf-8", "replace"))      # for the caret
+        raise _not_json(path, "it is not UTF-8 text", _byte_span(raw, e.start, path)) from None
+    remember_source(path, text)
+    return parse_scene(_decode(text, raw, path), path, text)
+
+
+def _decode(text: str, raw: bytes, path: str):
+    """json.loads, once the nesting is known to be shallow (json.loads
+    recurses) and without NaN and Infinity, which are not JSON."""
+    deep = _too_deep(raw)
+    if deep is not None:
+        raise _not_json(path, f"it is nested deeper than {MAX_JSON_DEPTH} levels", _byte_span(raw, deep, path))
+
+    def constant(word):
+        raise _Constant(word)
+    try:
+        return json.loads(text, parse_constant=constant)
+    except _Constant as e:
+        at = _word_offset(raw, e.args[0].encode())
+        raise _not_json(path, f"{e.args[0]} is not JSON (a scene's numbers are finite)",
+                        _byte_span(raw, at, path) if at is not None else None) from None
+    except json.JSONDecodeError as e:
+        raise _not_json(path, e.msg, Span(path, e.lineno, e.colno, e.lineno, e.colno + 1)) from None
+    except (ValueError, RecursionError) as e:       # an integer of thousands of digits
+        raise _not_json(path, display(str(e)), None) from None
+
+
+class _Constant(Exception):
+    pass
+
+
+def _not_json(path: str, why: str, span: Optional[Span]) -> MatcError:
+    return MatcError([diag("E702", f"{display_path(path)} is not JSON: {why}", span)])
+
+
+# JSON strings and brackets, as bytes: enough to measure nesting without decoding.
+_JSON_STRING = re.compile(rb'"(?:[^"\\]++|\\.)*+"', re.S)
+_JSON_TOKEN = re.compile(rb'"(?:[^"\\]++|\\.)*+"|[\[\]{}]', re.S)
+_NOT_BRACKETS = bytes(b for b in range(256) if b not in b"[]{}")
+
+
+def _too_deep(raw: bytes) -> Optional[int]:
+    """The offset of the first bracket nested deeper than MAX_JSON_DEPTH, or
+    None.  First, at C speed: strings removed, brackets kept, and innermost
+    pairs removed round by round (a round removes one or two levels); only a
+    text still not empty after MAX_JSON_DEPTH // 2 rounds is scanned bracket by
+    bracket."""
+    skeleton = _JSON_STRING.sub(b"", raw).translate(None, _NOT_BRACKETS)
+    for _ in range(MAX_JSON_DEPTH // 2):
+        if not skeleton:
+            return None
+        skeleton = skeleton.replace(b"[]", b"").replace(b"{}", b"")
+    if not skeleton:
+        return None
+    depth = 0
+    for m in _JSON_TOKEN.finditer(raw):
+        c = raw[m.start()]
+        if c in b"[{":
+            depth += 1
+            if depth > MAX_JSON_DEPTH:
+                return m.start()
+        elif c in b"]}":
+            depth -= 1
+    return None
+
+
+def _word_offset(raw: bytes, word: bytes) -> Optional[int]:
+    """Where ``word`` (NaN, Infinity) first stands outside a string."""
+    for m in re.finditer(rb'"(?:[^"\\]++|\\.)*+"|' + re.escape(word), raw, re.S):
+        if raw[m.start()] != 0x22:
+            return m.start()
+    return None
+
+
+def _byte_span(raw: bytes, offset: int, path: str) -> Span:
+    line = raw.count(b"\n", 0, offset) + 1
+    start = raw.rfind(b"\n", 0, offset) + 1
+    col = len(raw[start:offset].decode("utf-8", "replace")) + 1
+    return Span(path, line, col, line, col + 1)
+
+
+def _locate(text: str, at: tuple, path: str) -> Optional[Span]:
+    """Where the value at ``at`` is in ``text`` (the last of duplicate keys, as
+    json.loads keeps it): walked along the path only, each value on the way
+    skipped at C speed."""
+    skip = json.JSONDecoder().raw_decode
+    ws = re.compile(r"[ \t\n\r]*")
+    i = ws.match(text).end()
+    try:
+        for part in at:
+            if text[i] == "{":
+                found, i = None, ws.match(text, i + 1).end()
+                while text[i] == '"':
+                    key, i = scanstring(text, i + 1)
+                    i = ws.match(text, ws.match(text, i).end() + 1).end()     # past ':'
+                    if key == part:
+                        found = i
+                    i = ws.match(text, skip(text, i)[1]).end()
+                    if text[i] == ",":
+                        i = ws.match(text, i + 1).end()
+                if found is None:
+                    return None
+                i = found
+            elif text[i] == "[" and isinstance(part, int):
+                i = ws.match(text, i + 1).end()
+                for _ in range(part):
+                    i = ws.match(text, skip(text, i)[1]).end()
+                    i = ws.match(text, i + 1).end()                          # past ','
+            else:
+                return None
+        end = skip(text, i)[1]
+    except (ValueError, IndexError):
+        return None
+    return _span(text, i, end, path)
+
+
+def _span(text: str, start: int, end: int, path: str) -> Span:
+    line = text.count("\n", 0, start) + 1
+    col = start - (text.rfind("\n", 0, start) + 1) + 1
+    end_line = line + text.count("\n", start, end)
+    end_col = end - (text.rfind("\n", 0, end) + 1) + 1
+    return Span(path, line, col, end_line, end_col)
 
 
 # --------------------------------------------------------------------------- applying
 
 
-def _reads_ok(material: Material, start: Optional[int], scene: Scene) -> bool:
-    """Whether everything reachable from ``start`` reads only layers and bitmaps
-    the scene has (alternatives inside count as renderable if either path is)."""
-    from .passes.prune import reachable
-    if start is None:
-        return False
-    for fid in reachable(material, [start]):
-        f = material.fragments[fid]
-        if isinstance(f, Geometry) and scene.layers is not None:
-            if any(n and n not in scene.layers for n in (f.layer_r, f.layer_g, f.layer_b)):
-                return False
-        if isinstance(f, Texture) and scene.bitmaps is not None and f.bitmap not in scene.bitmaps:
-            return False
-    return True
+def _unreadable(material: Material, scene: Scene) -> set[int]:
+    """The fragments from which some layer or bitmap the scene lacks is
+    reachable (through either path of an alternative inside): found once for
+    the whole graph, backwards from the reads themselves, so a material of
+    100,000 nested alternatives costs one pass, not one per alternative."""
+    from .passes.cycles import links
+    frags = material.fragments
+    users: dict[int, list[int]] = {}
+    for fid, f in frags.items():
+        for r in links(f):
+            users.setdefault(r, []).append(fid)
+    bad = [fid for fid, f in frags.items() if _lacks(f, scene)]
+    seen = set(bad)
+    while bad:
+        for u in users.get(bad.pop(), ()):
+            if u not in seen:
+                seen.add(u)
+                bad.append(u)
+    return seen
 
 
-def _pick(material: Material, fid: int, alt: Alternative, scene: Scene) -> tuple[Optional[int], str]:
+def _lacks(f, scene: Scene) -> bool:
+    """Whether fragment ``f`` itself reads a layer or bitmap the scene lacks."""
+    if isinstance(f, Geometry) and scene.layers is not None:
+        return any(n and n not in scene.layers for n in (f.layer_r, f.layer_g, f.layer_b))
+    return isinstance(f, Texture) and scene.bitmaps is not None and f.bitmap not in scene.bitmaps
+
+
+def _pick(fid: int, alt: Alternative, scene: Scene, unreadable: set) -> tuple[Optional[int], str]:
     c = scene.choice(fid, alt.name)
     if c == "auto":
-        if _reads_ok(material, alt.alt_a, scene) or alt.alt_b is None:
+        if alt.alt_a is not None and alt.alt_a not in unreadable or alt.alt_b is None:
             c = "a"
-        elif _reads_ok(material, alt.alt_b, scene):
+        elif alt.alt_b not in unreadable:
             c = "b"
         else:
             c = "a"
@@ -293,6 +530,28 @@ def _pick(material: Material, fid: int, alt: Alternative, scene: Scene) -> tuple
 
 def _label(fid, frag) -> str:
     return f"'{frag.name}' (fragment {fid})" if frag.name else f"fragment {fid}"
+
+
+def _resolve(alias: dict) -> dict:
+    """Each alternative -> what it finally stands for, following chains of
+    alternatives, each chain walked once: the end found is kept for every
+    alternative on the way.  On a cycle of alternatives (the pipeline reports
+    it) each stands for itself, and one leading into it for where it enters."""
+    final: dict = {}
+    for start in alias:
+        path, seen, r = [], {}, start
+        while r in alias and r not in final and r not in seen:
+            seen[r] = len(path)
+            path.append(r)
+            r = alias[r]
+        if r in seen:                       # closed a cycle at r
+            for k in path[seen[r]:]:
+                final[k] = k
+            path = path[:seen[r]]
+        end = final.get(r, r)
+        for k in path:
+            final[k] = end
+    return final
 
 
 def apply_scene(material: Material, scene: Optional[Scene]) -> tuple[Material, list[Diagnostic]]:
@@ -323,24 +582,18 @@ def apply_scene(material: Material, scene: Optional[Scene]) -> tuple[Material, l
     m = dataclasses.replace(material, fragments=frags)
     # 2. alternatives that some output still reaches, outermost first
     before = live(m)
+    unreadable = _unreadable(m, scene)
     alias: dict[int, Optional[int]] = {}
     for fid in (i for i in frags if i in before):
         f = frags[fid]
         if isinstance(f, Alternative):
-            target, took = _pick(m, fid, f, scene)
+            target, took = _pick(fid, f, scene, unreadable)
             alias[fid] = target
             diags.append(diag("N704", f"material '{material.name}': alternative {_label(fid, f)} takes path "
                                       f"{took.upper()}{where}; path {'B' if took == 'a' else 'A'} dropped",
                               f.span))
 
-    def resolve(r):
-        seen = set()
-        while r in alias and r not in seen:
-            seen.add(r)
-            r = alias[r]
-        return r
-
-    final = {k: resolve(k) for k in alias}
+    final = _resolve(alias)
     if final:
         frags = {fid: remap_refs(f, final) for fid, f in frags.items()}
     m = dataclasses.replace(material, fragments=frags)

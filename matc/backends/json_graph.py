@@ -61,6 +61,7 @@ from ..diagnostics import Diagnostic, diag
 from ..ir import (BOOL, ENUM, FRAGMENT_CLASSES, Fragment, MATRIX16, MAX_FRAGMENTS, NAME, NO_NODE, NODE,
                   RAMP_POINTS, REAL, REF, FragmentType, Material, Program, RampPoint, Span,
                   wire_fields)
+from ..limits import MAX_JSON_DEPTH
 from .wire import EncodeError, lenient_order
 
 FORMAT = "matc-graph"
@@ -71,7 +72,7 @@ SPECIAL_REALS = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf, "-0.0": -0
 RESERVED_KEYS = ("id", "fragment", "name", "span")
 TYPE_NAMES = {t: t.name.lower() for t in FragmentType}
 TYPES_BY_NAME = {v: k for k, v in TYPE_NAMES.items()}
-MAX_DEPTH = 64
+MAX_DEPTH = MAX_JSON_DEPTH
 MAX_ERRORS = 100
 POINT_KEYS = ("pos", "red", "green", "blue")
 _SPAN_RE = re.compile(r"^(.*):(\d+):(\d+)(?:-(\d+):(\d+))?$", re.S)
