@@ -456,7 +456,7 @@ class MaterialLowering:
             e = _unparen(e)
             if _word(e) == "none":
                 return None
-            if isinstance(e, A.Number) and e.value == int(e.value) and 0 <= e.value < ir.NO_NODE \
+            if isinstance(e, A.Number) and 0 <= e.value < ir.NO_NODE and e.value == int(e.value) \
                     and "." not in e.text and "e" not in e.text.lower():
                 return int(e.value)
             self.fail("E107", f"{what} must be a node id (an integer from 0 to {ir.NO_NODE - 1}) or none", e.span)
