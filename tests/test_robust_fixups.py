@@ -201,3 +201,61 @@ def test_a_chain_of_30000_alternatives_under_a_scene_does_not_hang(tmp_path, sce
     assert_kept(run, 4 << 20)
     assert run.status in (0, 1), run.text
     assert "takes path" in run.text and "more N704 diagnostics" in run.text
+
+
+# =========================================================================== 2. huge number literals
+
+HUGE = {"digits": "9" * 400, "exponent": "1e999"}
+
+
+def _huge_input(kind: str, n: str) -> str:
+    """A material of ``kind`` with the literal ``n`` wherever a number goes,
+    node ids and bitmap sizes included (int(inf) raised OverflowError there)."""
+    if kind == "mat":
+        return ("material m {\n  g = geometry(\"map_u\", \"map_v\")\n"
+                f"  t = texture({n}, g)\n  l = light(direct, falloff: {n}, brdf: {n})\n"
+                f"  c = clamp(g * {n}, -{n}, {n})\n  r = ramp(g) {{\n    {n}: {n}\n    0: 1\n  }}\n"
+                "  output color(front: t + l + c + r)\n}\n")
+    if kind == "json":
+        frags = [f'{{"id": 1, "fragment": "texture", "bitmap": {n}, "mapping": 2, "layer_r": "", '
+                 f'"layer_g": "", "layer_b": "", "filtered": true}}',
+                 f'{{"id": 2, "fragment": "color", "red": {n}, "green": 0, "blue": 0}}',
+                 '{"id": 3, "fragment": "output", "label": "color", "front": 1, "back": null}']
+        return ('{"format": "matc-graph", "version": 1, "materials": [{"name": "m", "fragments": [\n'
+                + ",\n".join(frags) + "\n]}]}\n")
+    return ('<?xml version="1.0"?>\n<vml version="1.0">\n<node-material id="n3" name="m">\n <fragments>\n'
+            '  <fragment-output id="f0"><label>color</label><front>f1</front></fragment-output>\n'
+            '  <fragment-texture id="f1"><bitmap>n7</bitmap><mapping>f2</mapping></fragment-texture>\n'
+            f'  <fragment-color id="f2"><color>{n} 0 1</color></fragment-color>\n'
+            f'  <fragment-light id="f4"><type>{n}</type><normal_falloff>{n}</normal_falloff></fragment-light>\n'
+            ' </fragments>\n</node-material>\n'
+            f'<node-bitmap id="n7" name="b"><dimensions>{n} 8 1</dimensions></node-bitmap>\n'
+            f'<node-bitmap id="n8" name="c"><dimensions>8 8 1</dimensions><layers><layer-uint8 name="color_r">'
+            f'<tiles><tile tile_x="{n}" tile_y="0" tile_z="0">1</tile></tiles></layer-uint8></layers></node-bitmap>\n'
+            '</vml>\n')
+
+
+@pytest.mark.parametrize("kind", ["mat", "json", "vml"])
+@pytest.mark.parametrize("literal", list(HUGE))
+@pytest.mark.parametrize("argv", [["lint", "--format", f] for f in ("text", "json", "sarif", "github")]
+                         + [["compile", "--target", t, "-o", "out"] for t in ("json", "glsl", "bytes")]
+                         + [["import", "-o", "out.mat"], ["fmt", "--check"]],
+                         ids=lambda a: " ".join(a[:3]))
+def test_huge_number_literals_in_every_input_and_output_format(tmp_path, kind, literal, argv):
+    if argv[0] == "fmt" and kind != "mat":
+        pytest.skip("fmt reads .mat only")
+    text = _huge_input(kind, HUGE[literal])
+    (tmp_path / f"in.{kind}").write_text(text)
+    run = forked(tmp_path, argv[:1] + [f"in.{kind}"] + argv[1:])
+    assert_kept(run, len(text), stdout_is_text=argv[0] != "compile")
+    assert run.status in (1, 2) if argv[0] != "import" else run.status in (0, 1), run.text
+    if argv[0] == "lint" and argv[2] in ("json", "sarif"):
+        doc = json.loads(run.out)
+        if argv[2] == "json":
+            assert doc["counts"]["error"] >= 1 and any(d["location"] for d in doc["diagnostics"])
+        else:
+            results = doc["runs"][0]["results"]
+            assert results and all(r["locations"][0]["physicalLocation"]["region"]["startLine"] >= 1
+                                   for r in results if "locations" in r)
+    if argv[0] == "lint" and argv[2] == "text":
+        assert located(run, "E102") or located(run, "E107") or located(run, "E503") or located(run, "E601"), run.text

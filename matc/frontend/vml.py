@@ -861,7 +861,7 @@ class _Reader:
             return
         dims_el = n.find("dimensions")
         dims = self.reals(dims_el, "<dimensions>", 3) if dims_el is not None else None
-        if dims is None or any(d != int(d) or d < 0 or d > 65535 for d in dims):
+        if dims is None or any(not 0 <= d <= 65535 or d != int(d) for d in dims):   # inf, NaN: no int()
             self.warn("E601", f"bitmap node {_short(nid_text)} has no usable <dimensions> (three sizes, "
                               "width height depth); the bitmap is skipped", dims_el or n)
             return
