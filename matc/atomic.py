@@ -100,6 +100,13 @@ def note_input(path) -> None:
         _inputs.add(ident)
 
 
+def forget_inputs() -> None:
+    """Start a run with no inputs noted: a second run in one process (a test,
+    the fuzzer's worker) must not find the first run's files, or files that
+    now have their inode numbers, among its inputs."""
+    _inputs.clear()
+
+
 def _is_input(st: os.stat_result) -> bool:
     # Reading and writing the same character device (/dev/null, a terminal) loses nothing.
     return not stat.S_ISCHR(st.st_mode) and (st.st_dev, st.st_ino) in _inputs

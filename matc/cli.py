@@ -92,8 +92,9 @@ def _run(argv) -> int:
     """The command's exit status; whatever it raised, reported in one line."""
     import signal
     from . import streams
-    from .atomic import Interrupted
+    from .atomic import Interrupted, forget_inputs
     from .diagnostics import MatcError
+    forget_inputs()
     try:
         rc = cli.main(args=argv, prog_name="matc", standalone_mode=False)
     except SystemExit as e:

@@ -19,8 +19,12 @@ here lowers 1:1 to the fragments it came from (see matc/frontend/lower.py):
 
 Graphs the language cannot write (a required link missing, a link to an
 output, a blender other than fade with a control, a label that is not a name,
-a string with a line break) are written as close as possible, each with a
-W620 diagnostic; the result then compiles to a (slightly) different graph.
+a string with a line break or another control character) are written as close
+as possible, each with a W620 diagnostic; the result then compiles to a
+(slightly) different graph.  A material name that is not a name in the
+language is written as one, with a W620 too (names are not part of the graph).
+Comments (the title, header lines) are one line each, escaped as
+matc.display shows text, so no text can end a comment and become source.
 """
 from __future__ import annotations
 
@@ -32,6 +36,7 @@ from typing import Iterable, Optional, Sequence
 
 from . import ir
 from .diagnostics import Diagnostic, diag
+from .display import display, unsafe
 from .frontend.builtins import BUILTINS, CANONICAL_WORDS, CONSTANT_NAMES, ENUM_WORDS
 
 MAX_INLINE_DEPTH = 6      # deeper expressions get an intermediate binding, for readability
@@ -86,6 +91,23 @@ def color_text(rgb: Sequence[float], as_fragment: bool) -> str:
 
 def string_text(s: str) -> str:
     return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def spellable(s: str) -> str:
+    """``s`` as a string literal can hold it: each line break a space, any
+    other control, format or separator character (which a literal could hold,
+    raw, but a reader of the source would not see) a ``?``.  Neither is longer
+    in UTF-8 than what it replaces, so a name within the protocol's 16 bytes
+    stays within them."""
+    s = s.replace("\r\n", " ").replace("\n", " ").replace("\r", " ")
+    return "".join("?" if unsafe(c) else c for c in s)
+
+
+def comment(text: str) -> str:
+    """One comment line: ``text`` escaped (a newline shows as ``\\n``, so it
+    cannot end the comment) and cut to a bounded length."""
+    from .limits import MAX_MESSAGE_CHARS
+    return f"# {display(text, limit=MAX_MESSAGE_CHARS)}" if text else "#"
 
 
 def ident(name: str, fallback: str = "m") -> str:
@@ -406,7 +428,7 @@ class _Decompiler:
     # ------------------------------------------------------------------ writing
     def write(self, header: Sequence[str] = ()) -> str:
         self.analyse()
-        out = [f"# {h}" if h else "#" for h in header]
+        out = [comment(h) for h in header]
         out.append(f"material {ident(self.m.name)} {{")
         order = [i for i in _topo(self.frags, self.links) if i in self.bound]
         for i in order:
@@ -437,11 +459,11 @@ class _Decompiler:
         return f"output {label}({', '.join(args)})"
 
     def string(self, i, s: str) -> str:
-        if "\n" in s or "\r" in s:
-            t = s.replace("\r\n", " ").replace("\n", " ").replace("\r", " ")
-            self.note(i, f"the string {s!r} holds a line break, which a string literal cannot; written as {t!r}")
-            s = t
-        return string_text(s)
+        t = spellable(s)
+        if t != s:
+            self.note(i, f"the string \"{display(s)}\" holds a line break or another control character, "
+                         f"which a string literal cannot; written as \"{display(t)}\"")
+        return string_text(t)
 
     def expr(self, i) -> tuple[str, int]:
         """Fragment i written as an expression: (text, precedence level)."""
@@ -656,6 +678,9 @@ def decompile_material(m: ir.Material, header: Sequence[str] = ()) -> tuple[str,
 class Decompiled:
     text: str
     diagnostics: list
+    #: indices of the materials written as an approximation (W620, E201 in
+    #: them): those compile back to a different graph
+    approximated: set = field(default_factory=set)
 
 
 def decompile(materials: Iterable[ir.Material], *, title: Optional[str] = None,
@@ -665,9 +690,10 @@ def decompile(materials: Iterable[ir.Material], *, title: Optional[str] = None,
     names are made into language names, unique within the file."""
     from .format import format_source
     diags: list[Diagnostic] = []
+    approximated: set = set()
     parts = []
     if title:
-        parts.append("".join(f"# {t}\n" if t else "#\n" for t in title.split("\n")))
+        parts.append("".join(comment(t) + "\n" for t in title.split("\n")))
     seen: set = set()
     for k, m in enumerate(materials):
         name = ident(m.name)
@@ -676,14 +702,19 @@ def decompile(materials: Iterable[ir.Material], *, title: Optional[str] = None,
             n += 1
             name = f"{base}_{n}"
         seen.add(name)
+        if name != m.name:
+            diags.append(diag("W620", f"material '{m.name}': its name is not a name in the language "
+                                      f"or is taken; written as {name}", m.span))
         import dataclasses
         m2 = dataclasses.replace(m, name=name)
         head = list((headers or {}).get(k, ()))
         text, d = decompile_material(m2, head)
+        if any(x.code in ("W620", "E201") for x in d):
+            approximated.add(k)
         diags += [_rename(x, name, m.name) for x in d]
         parts.append(text)
     src = "\n".join(parts)
-    return Decompiled(format_source(src, "<decompiled>"), diags)
+    return Decompiled(format_source(src, "<decompiled>"), diags, approximated)
 
 
 def _rename(d: Diagnostic, new: str, old: str) -> Diagnostic:

@@ -95,7 +95,7 @@ CODES: dict[str, Code] = {c.code: c for c in (
     Code("W611", "vml-missing-node", _W, "A VML link to a node (bitmap, BRDF) that is not in the file."),
     Code("W612", "vml-no-materials", _W, "A VML file without any material node."),
     # writing graphs back as source (matc import)
-    Code("W620", "not-expressible", _W, "A graph feature the language cannot write (a missing required link, a link to an output, a label that is not a name); the imported source approximates it."),
+    Code("W620", "not-expressible", _W, "A graph feature the language cannot write (a missing required link, a link to an output, a label or material name that is not a name, a string with a control character); the imported source approximates it."),
     # evaluating and baking: the bake context and scene files
     Code("E700", "missing-context", _E, "The material reads a geometry layer, bitmap or bitmap layer that the bake context (or scene file) does not provide."),
     Code("E701", "nothing-to-bake", _E, "The material has no output with the requested label, or that output has no link on the requested side."),

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from matc import ir
-from matc.decompile import (color_text, decompile, decompile_material, number_text, same_graph)
+from matc.decompile import (color_text, decompile, decompile_material, number_text, same_graph, spellable)
 from matc.format import format_source
 from matc.frontend.loader import load_source
 from matc.passes import run_pipeline
@@ -184,7 +184,7 @@ def test_decompiled_text_is_canonical():
 def _repair(m: ir.Material) -> ir.Material:
     """Make a random graph one the language can write: required links present,
     no link to an output, no control on non-fade blenders, labels that are
-    names, strings without line breaks."""
+    names, strings without line breaks or other control characters."""
     frags = dict(m.fragments)
     fresh = max(frags) + 1
     outputs = {i for i, f in frags.items() if isinstance(f, ir.Output)}
@@ -209,8 +209,8 @@ def _repair(m: ir.Material) -> ir.Material:
                 fresh += 1
         for wf in ir.wire_fields(f):
             v = getattr(f, wf.name)
-            if wf.kind == ir.NAME and ("\n" in v or "\r" in v):
-                changes[wf.name] = v.replace("\n", " ").replace("\r", " ")
+            if wf.kind == ir.NAME and spellable(v) != v:
+                changes[wf.name] = spellable(v)
         if isinstance(f, ir.Output) and not (f.label.isidentifier() and f.label.isascii()):
             changes["label"] = "color"
         new[i] = dataclasses.replace(f, **changes) if changes else f

@@ -7,6 +7,7 @@ import click
 
 from .. import ir
 from ..diagnostics import Severity, diag, has_errors
+from ..display import display, display_path
 from .common import INPUT_KINDS, color_option, guard_outputs, input_kind, show, trouble, write_output
 
 
@@ -89,33 +90,30 @@ def command(file, out, bitmap_dir, no_bitmaps, input_format, color):
                 headers[k].append(f"bitmap node n{n} \"{bm.name}\" ({bm.width}x{bm.height}) is in "
                                   f"{Path(name).name}; {how}")
 
-    title = f"Imported from {Path(name).name} by matc import."
+    title = f"Imported from {display_path(Path(name).name)} by matc import."
     result = decompile(materials, title=title, headers=headers)
     diags += result.diagnostics
-    _verify(result.text, materials, result.diagnostics, diags, same_graph)
+    _verify(result.text, materials, result.approximated, diags, same_graph)
     show(sorted(diags, key=lambda d: d.sort_key()), color)
     write_output(out, result.text)
     if out not in (None, "-"):
-        from ..display import display_path
         click.echo(f"matc import: {len(materials)} material{'s' if len(materials) != 1 else ''} from "
                    f"{display_path(name)} -> {display_path(out)}" + (f" (+{len(images)} bitmap image{'s' if len(images) != 1 else ''})" if images else ""),
                    err=True)
     raise SystemExit(1 if has_errors(diags) else 0)
 
 
-def _verify(text, materials, notes, diags, same_graph):
-    """Recompile the source and compare graphs: the promise of matc import."""
+def _verify(text, materials, approximated, diags, same_graph):
+    """Recompile the source and compare graphs: the promise of matc import,
+    except for the materials (by index) the decompiler says it approximated."""
     from ..frontend.loader import load_source
     loaded = load_source(text, "<imported>")
-    # W620 (not expressible) and E201 (an undefined enumeration value) say the
-    # source was approximated; their messages start "material 'NAME', ...".
-    approximated = {d.message.split("'")[1] for d in notes if d.code in ("W620", "E201") and "'" in d.message}
     if len(loaded.materials) != len(materials):
         diags.append(diag("E901", "internal error: the imported source does not compile back "
                                   f"({len(loaded.materials)} of {len(materials)} materials); please report this"))
         return
-    for a, b in zip(materials, loaded.materials):
-        if a.name in approximated:
+    for k, (a, b) in enumerate(zip(materials, loaded.materials)):
+        if k in approximated:
             continue
         if not same_graph(a, b):
             diags.append(diag("E901", f"internal error: material '{a.name}' does not compile back to the same "
@@ -142,7 +140,7 @@ def _write_bitmaps(bitmaps, folder: str, stem: str, diags: list) -> dict:
         spec = oiio.ImageSpec(bm.width, bm.height, len(channels), "float")
         spec.channelnames = channels
         spec.attribute("compression", "zip")
-        spec.attribute("matc:source", f"VML bitmap node n{bm.node_id} {bm.name}")
+        spec.attribute("matc:source", f"VML bitmap node n{bm.node_id} {display(bm.name)}")
         spec.attribute("DateTime", "")      # OpenImageIO would stamp the time: two imports must agree
         try:
             with atomic_path(path, ".exr") as tmp:      # E900 naming ``path`` when it cannot be written
