@@ -42,6 +42,7 @@ from . import __version__
 from .atomic import atomic_path, write_error
 from .context import BakeContext
 from .diagnostics import MatcError, diag
+from .display import json_safe
 from .evaluate import evaluate, image_size_problems, plane_points, sample_offsets
 from .ir import Material
 
@@ -269,7 +270,7 @@ def metadata(material: Material, settings: BakeSettings, context: BakeContext,
         "matc:version": __version__,
         "matc:material": material.name,
         "matc:source_sha256": source_sha256 or "",
-        "matc:settings": json.dumps({**settings.to_json(), "context": context.to_json()}, sort_keys=True),
+        "matc:settings": json_safe(json.dumps({**settings.to_json(), "context": context.to_json()}, sort_keys=True)),
     }
 
 

@@ -5,6 +5,7 @@ terminal, clear the screen, forge colours or reorder text with bidi controls,
 and a path that is not valid UTF-8 prints instead of crashing the encoder."""
 from __future__ import annotations
 
+import re
 import unicodedata
 
 from .limits import MAX_SHOWN_CHARS
@@ -53,3 +54,28 @@ def display_path(path) -> str:
     if isinstance(path, bytes):
         path = os.fsdecode(path)
     return display(os.fspath(path), limit=None)
+
+
+_BEYOND_ASCII = re.compile("[\x7f-\U0010ffff]")
+
+
+def _json_escape(m: re.Match) -> str:
+    c = m.group()
+    if c != "\x7f" and not unsafe(c):
+        return c
+    o = ord(c)
+    if o > 0xFFFF:                     # a surrogate pair, as JSON spells characters past the BMP
+        o -= 0x10000
+        return f"\\u{0xD800 + (o >> 10):04x}\\u{0xDC00 + (o & 0x3FF):04x}"
+    return f"\\u{o:04x}"
+
+
+def json_safe(text: str) -> str:
+    """A JSON document (as json.dumps writes it) with DEL and every character
+    :func:`unsafe` names (C1 controls, bidi and other format characters,
+    separators, surrogates) written as ``\\uXXXX``.  Such characters can only
+    stand inside strings, where the escape means the same character, so the
+    JSON means the same; printable non-ASCII text stays as it is."""
+    if text.isascii() and "\x7f" not in text:
+        return text
+    return _BEYOND_ASCII.sub(_json_escape, text)

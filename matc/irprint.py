@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 
+from .display import json_safe
 from .ir import (BOOL, ENUM, IDENTITY16, MATRIX16, NAME, NO_NODE, NODE, RAMP_POINTS, REAL, REF,
                  Blender, Clamp, Color, Fragment, Material, Output, Program, RampPoint, wire_fields)
 
@@ -58,7 +59,7 @@ def format_value(kind: str, v) -> str:
         if kind == REF:
             return _ref(v)
         if kind == NAME:
-            return json.dumps(v, ensure_ascii=False) if isinstance(v, str) else repr(v)
+            return json_safe(json.dumps(v, ensure_ascii=False)) if isinstance(v, str) else repr(v)
         if kind == BOOL:
             return ("true" if v else "false") if isinstance(v, bool) else repr(v)
         if kind == ENUM:

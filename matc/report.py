@@ -17,7 +17,7 @@ from typing import Iterable, Optional
 
 from . import __version__
 from .diagnostics import CODES, Diagnostic, Note, Severity
-from .display import display
+from .display import display, json_safe
 from .ir import Span
 from .limits import MAX_DIAGNOSTICS_PER_CODE, MAX_EXCERPT_CHARS, MAX_MESSAGE_CHARS, MAX_NOTES_SHOWN
 
@@ -199,8 +199,8 @@ def format_json(diags: Iterable[Diagnostic]) -> str:
     counts = {str(s): sum(1 for d in capped.all if d.level == s) for s in Severity}
     not_shown = [{"file": _file(f) if f is not None else None, "code": code, "count": n}
                  for (f, code), n in capped.left_out.items()]
-    return json.dumps({"format": "matc-diagnostics", "version": 1, "diagnostics": items,
-                       "counts": counts, "not_shown": not_shown}, indent=2, sort_keys=False) + "\n"
+    return json_safe(json.dumps({"format": "matc-diagnostics", "version": 1, "diagnostics": items,
+                                 "counts": counts, "not_shown": not_shown}, indent=2, sort_keys=False)) + "\n"
 
 
 _SARIF_LEVEL = {Severity.ERROR: "error", Severity.WARNING: "warning", Severity.NOTE: "note"}
@@ -248,7 +248,7 @@ def format_sarif(diags: Iterable[Diagnostic]) -> str:
             {"level": "note", "message": {"text": msg}, "associatedRule": {"id": code, "index": index[code]}}
             for _, code, msg in capped.notes()]}]
     doc = {"$schema": "https://json.schemastore.org/sarif-2.1.0.json", "version": "2.1.0", "runs": [run]}
-    return json.dumps(doc, indent=2) + "\n"
+    return json_safe(json.dumps(doc, indent=2)) + "\n"
 
 
 def _gh_escape(s: str, prop: bool = False) -> str:

@@ -375,3 +375,110 @@ def test_diagnostics_in_import_headers_are_single_line_comments(tmp_path):
     assert "E601" in mat and [line for line in mat.split("\n") if line.startswith("material")] == ["material m {"]
     assert not RAW_CONTROL.search(mat)
     assert forked(tmp_path, ["compile", "out.mat", "-t", "json", "-o", "back.json"]).status == 0
+
+
+def test_a_run_in_the_same_process_does_not_inherit_the_last_runs_inputs(tmp_path):
+    """The inputs noted to refuse an output over one are per run: in one
+    process (the fuzzer's worker, a test) a file read before is not an input
+    of the next run, nor is a new file that got its inode number."""
+    (tmp_path / "a.mat").write_text(rs.GOOD_MAT)
+    (tmp_path / "b.mat").write_text(rs.GOOD_MAT)
+    assert rs.run_inprocess(["lint", str(tmp_path / "a.mat")]).status == 0
+    run = rs.run_inprocess(["compile", str(tmp_path / "b.mat"), "-t", "json", "-o", str(tmp_path / "a.mat")])
+    assert run.status == 0, run.text
+
+
+# =========================================================================== 4. control characters in JSON and GLSL
+
+#: names with every kind of character a terminal may act on, and printable non-ASCII
+SHOWN_RAW = re.compile("[\x00-\x09\x0b-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069\u2028\u2029\ufeff\u200b-\u200f]")
+NAMES = ["c1\x85\x9b", "bi\u202edi\u2066", "del\x7f", "esc\x1b[2J", "nl\n}x", "sep\u2028", "tag\U000e0041",
+         "é名\U0001f600"]
+
+
+def _names_json() -> str:
+    frags = []
+    for i, n in enumerate(NAMES):
+        frags.append({"id": i + 1, "fragment": "geometry", "layer_r": n, "layer_g": "", "layer_b": "",
+                      "name": n})
+    frags.append({"id": len(NAMES) + 1, "fragment": "animation", "label": NAMES[0]})
+    total = len(NAMES) + 2
+    for k in range(len(NAMES)):
+        frags.append({"id": total + k, "fragment": "blender", "type": "add",
+                      "data_a": (total + k - 1) if k else len(NAMES) + 1, "data_b": k + 1, "control": None})
+    frags.append({"id": total + len(NAMES), "fragment": "output", "label": "color",
+                  "front": total + len(NAMES) - 1, "back": None})
+    return json.dumps({"format": "matc-graph", "version": 1,
+                       "materials": [{"name": NAMES[0] + NAMES[1], "fragments": frags}]})
+
+
+def _assert_nothing_raw(data: bytes, what: str):
+    text = data.decode("utf-8")
+    m = SHOWN_RAW.search(text)
+    assert m is None, f"{what}: raw {m.group()!r} in {text[max(0, m.start() - 60):m.end() + 20]!r}"
+
+
+def test_compile_json_escapes_controls_and_bidi_and_keeps_the_names(tmp_path):
+    (tmp_path / "n.json").write_text(_names_json())
+    run = forked(tmp_path, ["compile", "n.json", "-t", "json", "-o", "out.json"])
+    assert_kept(run)
+    assert run.status == 0, run.text
+    data = (tmp_path / "out.json").read_bytes()
+    _assert_nothing_raw(data, "compile --target json")
+    assert "é名\U0001f600" in data.decode()                          # printable text stays readable
+    doc = json.loads(data)
+    assert {f.get("layer_r") for f in doc["materials"][0]["fragments"]} >= set(NAMES)   # same meaning
+    assert doc["materials"][0]["name"] == NAMES[0] + NAMES[1]
+    # and it reads back as the same graph
+    back = forked(tmp_path, ["compile", "out.json", "-t", "json", "-o", "again.json"])
+    assert back.status == 0 and (tmp_path / "again.json").read_bytes() == data, back.text
+
+
+def test_emit_ir_escapes_names_too(tmp_path):
+    (tmp_path / "n.json").write_text(_names_json())
+    run = forked(tmp_path, ["compile", "n.json", "-t", "json", "-o", "out.json", "--emit", "ir"])
+    assert_kept(run)
+    _assert_nothing_raw(run.out + run.err, "--emit ir")
+
+
+@pytest.mark.parametrize("fmt", ["json", "sarif", "text", "github"])
+def test_lint_reports_of_names_hold_no_raw_controls(tmp_path, fmt):
+    (tmp_path / "n.json").write_text(_names_json())
+    run = forked(tmp_path, ["lint", "n.json", "--format", fmt, "--fail-on", "never"])
+    assert_kept(run)
+    _assert_nothing_raw(run.out + run.err, f"lint --format {fmt}")
+    if fmt in ("json", "sarif"):
+        json.loads(run.out)
+
+
+@pytest.mark.parametrize("form", ["functions", "fragment", "compute"])
+def test_glsl_from_hostile_names_is_ascii_and_valid(tmp_path, form):
+    from glsl_support import assert_glslang_all_ok, functions_harness
+    (tmp_path / "n.json").write_text(_names_json())
+    (tmp_path / "s.json").write_text(json.dumps({"layers": {n: "u" for n in NAMES}}))   # the compute form's
+    run = forked(tmp_path, ["compile", "n.json", "-t", "glsl", "--glsl-form", form, "-o", "out.glsl",
+                            "--interface-out", "iface.json", "--scene", "s.json"])
+    assert_kept(run)
+    assert run.status == 0, run.text
+    src = (tmp_path / "out.glsl").read_bytes()
+    assert src.isascii(), [line for line in src.split(b"\n") if not line.isascii()][:3]
+    _assert_nothing_raw(src, "GLSL")
+    text = src.decode()
+    assert not any(line.strip().startswith("}x") for line in text.split("\n"))   # a newline ended no comment
+    _assert_nothing_raw((tmp_path / "iface.json").read_bytes(), "--interface-out")
+    json.loads((tmp_path / "iface.json").read_text())
+    if form == "functions":
+        names = re.findall(r"^vec3 (matc_\w+)\(MatcSurface s\)$", text, re.M)
+        assert_glslang_all_ok([functions_harness(text, "450", names)], "frag")
+    else:
+        assert_glslang_all_ok([text], "frag" if form == "fragment" else "comp")
+
+
+def test_bench_json_holds_no_raw_controls(tmp_path):
+    name = "b\x85\u202e\x7f.mat"
+    (tmp_path / name).write_text(rs.GOOD_MAT)
+    run = forked(tmp_path, ["bench", name, "--json", "--sizes", "4", "--samples", "1"], timeout=120)
+    assert_kept(run)
+    assert run.status == 0, run.text
+    _assert_nothing_raw(run.out, "bench --json")
+    assert json.loads(run.out)

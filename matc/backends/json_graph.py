@@ -58,6 +58,7 @@ from pathlib import Path
 from typing import Optional
 
 from ..diagnostics import Diagnostic, diag
+from ..display import json_safe
 from ..ir import (BOOL, ENUM, FRAGMENT_CLASSES, Fragment, MATRIX16, MAX_FRAGMENTS, NAME, NO_NODE, NODE,
                   RAMP_POINTS, REAL, REF, FragmentType, Material, Program, RampPoint, Span,
                   wire_fields)
@@ -188,7 +189,8 @@ def _material_out(material: Material, spans: bool) -> dict:
 
 def _scalar(v) -> str:
     if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)
+        # printable text as it is; controls, bidi and the like as \uXXXX
+        return json_safe(json.dumps(v, ensure_ascii=False))
     if v is None:
         return "null"
     if isinstance(v, bool):

@@ -92,6 +92,7 @@ def command(file, material, label, side, sizes, samples_, precisions, repeat, me
         raise SystemExit(exit_for(e.diagnostics))
     name = None if file == "-" else file
     if as_json:
-        click.echo(json.dumps(to_json(bench, name), indent=2, allow_nan=False))
+        from ..display import json_safe
+        click.echo(json_safe(json.dumps(to_json(bench, name), indent=2, allow_nan=False)))
     else:
         click.echo(format_table(bench, name), nl=False)
