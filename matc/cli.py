@@ -95,6 +95,11 @@ def _run(argv) -> int:
     from .atomic import Interrupted, forget_inputs
     from .diagnostics import MatcError
     forget_inputs()
+    if argv is not None and any("\0" in os.fsdecode(a) for a in argv):
+        # Only a caller in-process can pass one (a real argv cannot hold NUL); no
+        # path or option can, and os.stat would raise inside click.
+        _error("an argument holds a NUL character, which no file name or option can hold", "E901")
+        return EXIT_TROUBLE
     try:
         rc = cli.main(args=argv, prog_name="matc", standalone_mode=False)
     except SystemExit as e:

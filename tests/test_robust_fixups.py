@@ -482,3 +482,17 @@ def test_bench_json_holds_no_raw_controls(tmp_path):
     assert run.status == 0, run.text
     _assert_nothing_raw(run.out, "bench --json")
     assert json.loads(run.out)
+
+
+# =========================================================================== 5. what the fuzzer found
+
+
+@pytest.mark.parametrize("argv", [["bake", "a\0b", "-o", "o.png"], ["lint", "ok.mat", "--scene", "s\0.json"],
+                                  ["compile", "ok.mat", "-o", "out\0.json"]])
+def test_an_argument_with_a_nul_character_is_a_usage_error(tmp_path, argv):
+    """A real argv cannot hold NUL, but a caller in-process can pass one;
+    os.stat raised ValueError inside click (fuzz_all --seed 4, cli #213)."""
+    (tmp_path / "ok.mat").write_text(rs.GOOD_MAT)
+    run = forked(tmp_path, argv)
+    assert_kept(run)
+    assert run.status == 2 and "NUL character" in run.text and "[E901]" in run.text, run.text
