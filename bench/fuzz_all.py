@@ -43,6 +43,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "bench"))      # a fork server's workers import this module by name
 
 import robust_support as rs  # noqa: E402
 
@@ -798,9 +799,20 @@ class Tally:
         return len(self.failures)
 
 
+def _worker_context():
+    """Workers forked from a fork server, a fresh process: a worker forked
+    from the caller (pytest, after a test wrote an EXR in-process) inherits
+    OpenEXR's thread pool without its threads, and its first EXR waits for
+    them for ever.  Plain fork where there is no fork server."""
+    try:
+        return multiprocessing.get_context("forkserver")
+    except ValueError:
+        return multiprocessing.get_context("fork")
+
+
 def run_reader(reader: str, seed: int, count: int, budget: float | None, timeout: float, scratch: str,
                memory_gib: float, failures_dir: Path | None, tally: Tally, minimise: bool, start: int = 0) -> None:
-    ctx = multiprocessing.get_context("fork")
+    ctx = _worker_context()
     t0 = time.monotonic()
     i, stop = start, start + count
     seeds = None

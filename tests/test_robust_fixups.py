@@ -51,11 +51,13 @@ SCENE_MAT = '''material m {
 }
 '''
 
-#: every command that takes --scene, with the arguments that make it quick
+#: every command that takes --scene, with the arguments that make it quick (a
+#: PNG: an EXR written in a child forked from pytest after a test wrote one
+#: in-process waits for OpenEXR's thread pool, whose threads the child lacks)
 SCENE_COMMANDS = {
     "lint": ["lint", "m.mat"],
     "compile": ["compile", "m.mat", "--target", "json", "-o", "out.json"],
-    "bake": ["bake", "m.mat", "-o", "out.exr", "--size", "2", "-q"],
+    "bake": ["bake", "m.mat", "-o", "out.png", "--size", "2", "-q"],
     "preview": ["preview", "m.mat", "-o", "out.png", "--size", "4", "--samples", "1"],
     "bench": ["bench", "m.mat", "--sizes", "4", "--samples", "1"],
 }
