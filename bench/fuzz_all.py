@@ -44,6 +44,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "bench"))      # a fork server's workers import this module by name
 
 import robust_support as rs  # noqa: E402
 
@@ -620,6 +621,9 @@ def gen_cli_case(rng: random.Random, index: int) -> Case:
             rest = argv[1:]
             rng.shuffle(rest)
             argv[1:] = rest
+            # shuffled, an output option takes whatever follows it as its file ("-o --fail-on")
+            outputs += [p for i, a in enumerate(argv[1:-1], 1) if OPTIONS[cmd].get(a) == "out"
+                        for p in _may_write(argv[i + 1], a)]
         if cmd in ("bake", "preview") and "-o" not in argv:
             argv += ["-o", "o.png"]
             outputs.append("o.png")
@@ -796,9 +800,20 @@ class Tally:
         return len(self.failures)
 
 
+def _worker_context():
+    """Workers forked from a fork server, a fresh process: a worker forked
+    from the caller (pytest, after a test wrote an EXR in-process) inherits
+    OpenEXR's thread pool without its threads, and its first EXR waits for
+    them for ever.  Plain fork where there is no fork server."""
+    try:
+        return multiprocessing.get_context("forkserver")
+    except ValueError:
+        return multiprocessing.get_context("fork")
+
+
 def run_reader(reader: str, seed: int, count: int, budget: float | None, timeout: float, scratch: str,
                memory_gib: float, failures_dir: Path | None, tally: Tally, minimise: bool, start: int = 0) -> None:
-    ctx = multiprocessing.get_context("fork")
+    ctx = _worker_context()
     t0 = time.monotonic()
     i, stop = start, start + count
     seeds = None
