@@ -261,8 +261,10 @@ def test_1000_duplicate_ids_on_one_line_make_a_small_report(tmp_path, fmt):
                  + '<fragment-view id="f1"/>' * 1000 + "</fragments></node-material></vml>")
     assert 24_000 < p.stat().st_size < 27_000 and p.read_text().count("\n") == 0
     r = matc("lint", "-f", fmt, p)
-    assert len(r.stdout) < 200_000, len(r.stdout)
-    assert (b"more W607 diagnostics" if fmt != "json" else b'"count": 949') in r.stdout
+    # The reader reports a repeated id once, however often it repeats (the
+    # per-code cap below is the second line of defence), with a bounded excerpt.
+    assert len(r.stdout) < 40_000, len(r.stdout)   # SARIF alone lists every rule: ~24 KB
+    assert r.stdout.count(b"W607") == (1 if fmt != "sarif" else 2)   # SARIF: the rule and the result
 
 
 def test_the_cap_is_per_code_and_file():
