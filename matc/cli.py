@@ -109,9 +109,10 @@ def _run(argv) -> int:
         cause = e.__cause__ or e.__context__
         rc = _interrupted(cause.signum if isinstance(cause, Interrupted) else signal.SIGINT)
     except MatcError as e:
-        from .commands.common import exit_status, show
+        from .commands.common import show
+        from .diagnostics import exit_status
         show(list(e.diagnostics))
-        rc = exit_status(e.diagnostics)
+        rc = exit_status(e.diagnostics) or EXIT_TROUBLE     # it stopped the run: never success
     except BrokenPipeError:
         # The reader went away (matc ... | head): not an error worth a message.
         streams.silence_stdout()

@@ -5,11 +5,11 @@ from __future__ import annotations
 import os
 
 from dataclasses import dataclass, field
-from typing import Callable, Optional, Sequence
+from typing import Optional, Sequence
 
 from .deep import run_deep
-from .diagnostics import Diagnostic, Severity, dedupe, diag, has_errors
-from .inputs import Input, read_input
+from .diagnostics import Diagnostic, dedupe, diag, has_errors
+from .inputs import Source, read_input
 from .ir import Material, Program
 
 TARGETS = ("bytes", "json")
@@ -90,14 +90,16 @@ def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None) -> Co
             diags += pd
             out.append(m2)
     ok = not has_errors(diags)
-    return CompileResult(Program(tuple(out), paths[0] if paths else None) if ok else None,
+    source = (os.fspath(paths[0]) if not isinstance(paths[0], Source) else paths[0].name) if paths else None
+    return CompileResult(Program(tuple(out), source) if ok else None,
                          _sorted(diags), dumps)
 
 
 def compile_paths(paths: Sequence[str], *, optimise: bool = True, emit_ir: bool = False,
                   kind: Optional[str] = None, materials: Optional[Sequence[str]] = None,
                   scene=None) -> CompileResult:
-    """Read, check and optimise every material of ``paths`` ("-" is stdin).
+    """Read, check and optimise every material of ``paths`` ("-" is stdin; a
+    matc.inputs.Source is text or bytes given directly).
     ``scene`` (a matc.scene.Scene or a scene file path) first prunes each
     material to what that scene renders (matc.scene.apply_scene)."""
     return run_deep(_compile, list(paths), optimise, emit_ir, kind, materials, scene)

@@ -7,7 +7,7 @@ is listed in CODES with its severity and a one-line description; the man page
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import IntEnum
 from typing import Optional
 
@@ -23,13 +23,24 @@ class Severity(IntEnum):
         return self.name.lower()
 
 
+#: What a run's diagnostics of each exit class make its exit status (see exit_status).
+#: "input": the input is at fault (1); "trouble": matc could not do the job for a
+#: reason outside the input's text, usage, I/O or an unusable scene or image (2);
+#: "read": trouble when the diagnostic names no place (the file itself cannot be
+#: read), the input's fault when it points into one (bytes that are not UTF-8).
+EXIT_CLASSES = {"input": 1, "trouble": 2}
+INPUT, TROUBLE, READ = "input", "trouble", "read"
+
+
 @dataclass(frozen=True)
 class Code:
-    """One diagnostic code: its stable id and name, default severity, summary."""
+    """One diagnostic code: its stable id and name, default severity, summary,
+    and its exit class (INPUT, TROUBLE or READ)."""
     code: str          # stable id, e.g. "E201"
     name: str          # stable kebab-case rule name, e.g. "enum-out-of-range"
     severity: Severity
     summary: str
+    exit_class: str = INPUT
 
 
 _E, _W, _N = Severity.ERROR, Severity.WARNING, Severity.NOTE
@@ -49,7 +60,7 @@ CODES: dict[str, Code] = {c.code: c for c in (
     Code("E109", "too-deep", _E, "Expressions nested deeper than matc accepts."),
     Code("E110", "not-constant", _E, "A value that must be known at compile time (clamp limit, ramp point, volume color) depends on the surface."),
     Code("E111", "bad-enum", _E, "A word that is not one of the allowed enumeration values."),
-    Code("E112", "read-error", _E, "An input file cannot be read or decoded as text."),
+    Code("E112", "read-error", _E, "An input file cannot be read or decoded as text.", READ),
     # validation of the graph
     Code("E200", "bad-field", _E, "A fragment field holds a value of the wrong type."),
     Code("E201", "enum-out-of-range", _E, "An enumeration field holds a value the protocol does not define."),
@@ -99,12 +110,12 @@ CODES: dict[str, Code] = {c.code: c for c in (
     # evaluating and baking: the bake context and scene files
     Code("E700", "missing-context", _E, "The material reads a geometry layer, bitmap or bitmap layer that the bake context (or scene file) does not provide."),
     Code("E701", "nothing-to-bake", _E, "The material has no output with the requested label, or that output has no link on the requested side."),
-    Code("E702", "bad-scene", _E, "A scene file that is not JSON or does not follow matc-scene.schema.json."),
-    Code("E703", "bad-image", _E, "An image (texture bitmap, environment) that cannot be read."),
+    Code("E702", "bad-scene", _E, "A scene file that is not JSON or does not follow matc-scene.schema.json.", TROUBLE),
+    Code("E703", "bad-image", _E, "An image (texture bitmap, environment) that cannot be read.", TROUBLE),
     Code("N704", "scene-dropped", _N, "What a scene file made matc drop: outputs or sides the scene does not render, alternative paths it does not take."),
     # the command line
-    Code("E900", "io-error", _E, "An output file cannot be written."),
-    Code("E901", "usage", _E, "The command line asks for something matc cannot do."),
+    Code("E900", "io-error", _E, "An output file cannot be written.", TROUBLE),
+    Code("E901", "usage", _E, "The command line asks for something matc cannot do.", TROUBLE),
 )}
 
 
@@ -123,10 +134,19 @@ class Diagnostic:
     span: Optional[Span] = None
     notes: tuple[Note, ...] = ()
     severity: Optional[Severity] = None   # None: the code's default
+    exit_override: Optional[str] = None   # None: the code's exit class
 
     @property
     def level(self) -> Severity:
         return self.severity if self.severity is not None else CODES[self.code].severity
+
+    @property
+    def exit_class(self) -> str:
+        """INPUT or TROUBLE: the code's class, READ resolved by the span."""
+        cls = self.exit_override or CODES[self.code].exit_class
+        if cls == READ:
+            return INPUT if self.span is not None else TROUBLE
+        return cls
 
     @property
     def rule(self) -> Code:
@@ -164,3 +184,33 @@ def dedupe(diags) -> list:
 
 def has_errors(diags) -> bool:
     return any(d.level >= Severity.ERROR for d in diags)
+
+
+EXIT_OK = 0
+
+
+def exit_status(diags, *, fail_on: Optional[Severity] = Severity.ERROR, findings: bool = False) -> int:
+    """A run's exit status, for every command: 2 when any diagnostic is of exit
+    class TROUBLE; else 1 when one is at or above ``fail_on`` (None: never; lint
+    sets it from --fail-on) or the run has other ``findings`` (fmt --check: files
+    that would change); else 0."""
+    diags = list(diags)
+    if any(d.exit_class == TROUBLE for d in diags):
+        return EXIT_CLASSES[TROUBLE]
+    if findings or (fail_on is not None and any(d.level >= fail_on for d in diags)):
+        return EXIT_CLASSES[INPUT]
+    return EXIT_OK
+
+
+class Outcome:
+    """Mixed into every result of the library API (matc.api): its
+    ``diagnostics``, whether they hold an error, and the exit status the
+    command ends with (exit_status's keywords: ``fail_on``, ``findings``)."""
+    diagnostics: list
+
+    @property
+    def ok(self) -> bool:
+        return not has_errors(self.diagnostics)
+
+    def exit_status(self, **rule) -> int:
+        return exit_status(self.diagnostics, **rule)

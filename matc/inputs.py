@@ -34,6 +34,44 @@ class ReadError(Exception):
     """A file matc will not or cannot read; the message is one line, the reason."""
 
 
+@dataclass(frozen=True)
+class Source:
+    """An input given as text or bytes rather than as a file (the library API,
+    matc.api).  ``name`` is what diagnostics call it; its extension, when it
+    has one, says how to read it, else the content does, as for a file."""
+    data: "bytes | str"
+    name: str = "<input>"
+
+    def read(self) -> bytes:
+        return self.data.encode("utf-8") if isinstance(self.data, str) else bytes(self.data)
+
+
+def source_name(src) -> str:
+    """What diagnostics call an input: a Source's name, "<stdin>" for "-", a path as given."""
+    if isinstance(src, Source):
+        return src.name
+    path = os.fspath(src)
+    return "<stdin>" if path == "-" else path
+
+
+def source_path(src) -> Optional[str]:
+    """The file an input names, None for a Source or standard input."""
+    if isinstance(src, Source):
+        return None
+    path = os.fspath(src)
+    return None if path == "-" else path
+
+
+def read_source(src, limit: int = MAX_DATA_BYTES) -> bytes:
+    """The bytes of a path, "-" or Source (ReadError as read_file)."""
+    if isinstance(src, Source):
+        data = src.read()
+        if len(data) > limit:
+            raise ReadError(_too_large(display_path(src.name), limit))
+        return data
+    return read_file(os.fspath(src), limit)
+
+
 def _kind_of(mode: int) -> str:
     return next((what for test, what in _NOT_REGULAR if test(mode)), "not a regular file")
 
@@ -122,11 +160,12 @@ def _too_large(shown: str, limit: int) -> str:
     return f"cannot read {shown}: it is larger than {_mib(limit)}, the most matc reads"
 
 
-def read_text(path: str, limit: int = MAX_TEXT_BYTES) -> tuple[Optional[str], list[Diagnostic]]:
-    """A file as UTF-8 text; a failure is a diagnostic (E112), not an exception."""
-    name = "<stdin>" if path == "-" else path
+def read_text(path, limit: int = MAX_TEXT_BYTES) -> tuple[Optional[str], list[Diagnostic]]:
+    """A file (or "-", or a Source) as UTF-8 text; a failure is a diagnostic
+    (E112), not an exception."""
+    name = source_name(path)
     try:
-        data = read_file(path, limit)
+        data = read_source(path, limit)
     except ReadError as e:
         return None, [diag("E112", str(e))]
     return decode_text(data, name)
@@ -174,9 +213,12 @@ def _limit(kind: Optional[str]) -> int:
     return MAX_TEXT_BYTES if kind in TEXT_KINDS else MAX_DATA_BYTES
 
 
-def read_input(path: str, kind: Optional[str] = None, data: Optional[bytes] = None) -> Input:
-    """Read and load ``path`` ("-": stdin); ``data``, when given, is its
-    content already read (by a command that had to look at it first)."""
+def read_input(path, kind: Optional[str] = None, data: Optional[bytes] = None) -> Input:
+    """Read and load ``path`` ("-": stdin; or a Source); ``data``, when given,
+    is its content already read (by a command that had to look at it first)."""
+    if isinstance(path, Source):
+        path, data = path.name, path.read() if data is None else data
+    path = os.fspath(path)
     name = "<stdin>" if path == "-" else path
     if data is None:
         try:

@@ -806,17 +806,6 @@ def interface_json(result: GlslResult) -> str:
     return json.dumps(result.interface, indent=2, sort_keys=False) + "\n"
 
 
-def emit_glsl_cli(program: Program, *, version: str = "450", form: str = "functions",
-                  interface_out: Optional[str] = None, **kw) -> bytes:
-    """``matc compile --target glsl``: the source, writing the interface JSON to
-    ``interface_out`` (atomically) when given."""
-    res = emit_glsl(program, version=version, form=form, source_name=program.source, **kw)
-    if interface_out:
-        from ..atomic import write_atomic
-        write_atomic(interface_out, interface_json(res).encode("utf-8", "backslashreplace"))
-    return res.source.encode("utf-8", "backslashreplace")   # a file name that was not UTF-8
-
-
 # --------------------------------------------------------------------------- noise
 
 def _noise_constants() -> dict:

@@ -1,16 +1,16 @@
 """matc bake: a material's output baked to an EXR or PNG texture."""
 from __future__ import annotations
 
-import hashlib
 import sys
 
 import click
 
+from .. import api
+from ..diagnostics import Severity
 from ..display import display
 from ..limits import MAX_SAMPLES
-from .common import (INPUT_KINDS, build_context, color_option, environment_file, guard_outputs, input_kind,
-                     option_files, show, trouble, vml_bitmaps)
-from .preview_cmd import FINITE
+from .common import show
+from .options import FINITE, INPUT_KINDS, color_option, input_kind
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -27,12 +27,13 @@ def _size(text: str) -> tuple[int, int]:
 class _Progress:
     """A one-line bar on a terminal's stderr; nothing anywhere else."""
 
-    def __init__(self, enabled: bool, label: str):
-        self.enabled, self.label, self.last = enabled, label, -1
+    def __init__(self, enabled: bool, size: str):
+        self.enabled, self.size, self.last = enabled, size, -1
 
-    def __call__(self, done: int, total: int):
+    def __call__(self, material: str, done: int, total: int):
         if not self.enabled:
             return
+        self.label = f"baking {material} {self.size}"
         pct = 100 * done // max(1, total)
         if pct == self.last:
             return
@@ -89,79 +90,23 @@ def command(file, out, material, label, side, size, samples, precision, fmt, eng
     Exit status: 0 baked, 1 the material has errors or reads what the context
     lacks, 2 usage or I/O trouble.  No partial file is ever left behind.
     """
-    from ..compiler import compile_paths
-    from ..diagnostics import MatcError, Severity, has_errors
-
+    from ..bake import BakeSettings
     width, height = _size(size)
-    min_level = Severity.WARNING if quiet else Severity.NOTE
+    settings = BakeSettings(output=label, side=side, width=width, height=height, samples=samples,
+                            precision=precision, format=fmt, engine=engine, shrink_constant=shrink_constant)
+    options = api.ContextOptions(scene=scene, layers=layers, bitmaps=bitmaps, lights=lights,
+                                 environment=environment, time=time_, alternative=alternative)
+    bar = _Progress(not quiet and sys.stderr.isatty(), f"{width}x{height}")
     try:
-        guard_outputs([out], [file, scene, *option_files(bitmaps), environment_file(environment)])
-        from .. import context as ctxmod
-        from ..scene import load_scene
-        sc = load_scene(scene) if scene else None
-        if sc is not None and alternative:
-            # the command line overrides the scene, also for the paths compile takes
-            import dataclasses
-            sc = dataclasses.replace(sc, alternative=alternative, alternatives={})
-        res = compile_paths([file], kind=input_kind(input_format), materials=[material] if material else None,
-                            scene=sc)
-        show(res.diagnostics, color, min_level)
-        if res.program is None:
-            raise SystemExit(2 if trouble(res.diagnostics) else 1)
-        mats = res.program.materials
-        if not mats:
-            raise MatcError([diag_usage(f"{file} has no material to bake")])
-        if len(mats) > 1:
-            raise MatcError([diag_usage(f"{file} has {len(mats)} materials ({', '.join(m.name for m in mats)}); "
-                                        f"choose one with --material")])
-        mat = mats[0]
-        ctx = build_context(sc, layers, bitmaps, lights, environment, time_, alternative,
-                            base_bitmaps=vml_bitmaps(file, input_format))
-        ch: dict = {}
-        if normal:
-            ch["normal"] = ctxmod.normalize(ctxmod.parse_numbers(normal, 3, "--normal"), "normal")
-        if view:
-            ch["view"] = ctxmod.normalize(ctxmod.parse_numbers(view, 3, "--view"), "view direction")
-        ctx = ctx.replace(**ch)
-
-        from ..bake import BakeSettings, bake_to_file, check_settings, file_kind
-        from ..evaluate import check_context
-        settings = BakeSettings(output=label, side=side, width=width, height=height, samples=samples,
-                                precision=precision, format=fmt, engine=engine, shrink_constant=shrink_constant)
-        check_settings(settings)
-        file_kind(out)
-        missing = check_context(mat, label, side, ctx)
-        if missing:
-            show(missing, color)
-            raise SystemExit(2 if any(d.code in ("E703", "E901") for d in missing) else 1)
-        digest = _sha256(file)
-        bar = _Progress(not quiet and sys.stderr.isatty(), f"baking {mat.name} {width}x{height}")
-        try:
-            result = bake_to_file(mat, settings, out, ctx, source_sha256=digest, progress=bar)
-        finally:
-            bar.end()
-        if result.constant is not None and not quiet:
-            vals = ", ".join(f"{v:.9g}" for v in result.constant)
-            what = "written as 1x1" if (result.width, result.height) == (1, 1) and (width, height) != (1, 1) \
-                else "--shrink-constant writes it as 1x1"
-            click.echo(f"matc bake: the bake is constant ({vals}); {what}", err=True)
-    except MatcError as e:
-        show(list(e.diagnostics), color)
-        ds = list(e.diagnostics)
-        raise SystemExit(1 if has_errors(ds) and not any(d.code in ("E900", "E901", "E702", "E703") for d in ds)
-                         else 2)
-
-
-def diag_usage(msg):
-    from ..diagnostics import diag
-    return diag("E901", msg)
-
-
-def _sha256(path: str):
-    if path == "-":
-        return None
-    from ..inputs import ReadError, read_file
-    try:
-        return hashlib.sha256(read_file(path)).hexdigest()
-    except ReadError:
-        return None
+        res = api.bake_texture(file, out, settings=settings, material=material, context=options, normal=normal,
+                               view=view, input_format=input_kind(input_format), progress=bar)
+    finally:
+        bar.end()
+    show(res.diagnostics, color, Severity.WARNING if quiet else Severity.NOTE)
+    baked = res.result
+    if baked is not None and baked.constant is not None and not quiet:
+        vals = ", ".join(f"{v:.9g}" for v in baked.constant)
+        what = "written as 1x1" if (baked.width, baked.height) == (1, 1) and (width, height) != (1, 1) \
+            else "--shrink-constant writes it as 1x1"
+        click.echo(f"matc bake: the bake is constant ({vals}); {what}", err=True)
+    raise SystemExit(res.exit_status())

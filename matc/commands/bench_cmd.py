@@ -6,9 +6,10 @@ import sys
 
 import click
 
+from .. import api
 from ..limits import MAX_IMAGE_SIDE, MAX_SAMPLES
-from .common import INPUT_KINDS, build_context, color_option, show, vml_bitmaps
-from .preview_cmd import context_options, exit_for, load_material
+from .common import show
+from .options import INPUT_KINDS, color_option, context_options, input_kind
 
 
 def _ints(text: str, what: str, top: int) -> list[int]:
@@ -55,43 +56,33 @@ def command(file, material, label, side, sizes, samples_, precisions, repeat, me
     Exit status: 0 measured, 1 the material has errors or reads what the
     context lacks, 2 usage or I/O trouble.
     """
-    from ..diagnostics import MatcError
     size_list = _ints(sizes, "--sizes", MAX_IMAGE_SIDE)
     sample_list = _ints(samples_, "--samples", MAX_SAMPLES)
     if quick:
         size_list, sample_list, memory = [64], [1, 4], "inline"
+    options = api.ContextOptions(scene=scene, layers=layers, bitmaps=bitmaps, lights=lights,
+                                 environment=environment, time=time_)
+    tty = sys.stderr.isatty()
+
+    def progress(material, text):
+        if tty:
+            sys.stderr.write(f"\r\033[Kbench {material}: {text}")
+            sys.stderr.flush()
+
     try:
-        from ..scene import load_scene
-        sc = load_scene(scene) if scene else None
-        mat = load_material(file, material, input_format, sc, color, "bench")
-        ctx = build_context(sc, layers, bitmaps, lights, environment, time_,
-                            base_bitmaps=vml_bitmaps(file, input_format))
-        from ..benchmark import PRECISIONS, format_table, run_bench, to_json
-        from ..evaluate import check_context
-        missing = check_context(mat, label, side, ctx)
-        if missing:
-            show(missing, color)
-            raise SystemExit(exit_for(missing))
-        tty = sys.stderr.isatty()
-
-        def progress(text):
-            if tty:
-                sys.stderr.write(f"\r\033[Kbench {mat.name}: {text}")
-                sys.stderr.flush()
-
-        try:
-            bench = run_bench(mat, ctx, output=label, side=side, sizes=size_list, samples=sample_list,
-                              precisions=list(precisions) or list(PRECISIONS), repeat=repeat, memory=memory,
-                              progress=progress)
-        finally:
-            if tty:
-                sys.stderr.write("\r\033[K")
-                sys.stderr.flush()
-    except MatcError as e:
-        show(list(e.diagnostics), color)
-        raise SystemExit(exit_for(e.diagnostics))
+        res = api.bench(file, material=material, context=options, input_format=input_kind(input_format),
+                        progress=progress, output=label, side=side, sizes=size_list, samples=sample_list,
+                        precisions=list(precisions) or None, repeat=repeat, memory=memory)
+    finally:
+        if tty:
+            sys.stderr.write("\r\033[K")
+            sys.stderr.flush()
+    show(res.diagnostics, color)
+    if res.bench is None:
+        raise SystemExit(res.exit_status())
+    from ..benchmark import format_table, to_json
     name = None if file == "-" else file
     if as_json:
-        click.echo(json.dumps(to_json(bench, name), indent=2, allow_nan=False))
+        click.echo(json.dumps(to_json(res.bench, name), indent=2, allow_nan=False))
     else:
-        click.echo(format_table(bench, name), nl=False)
+        click.echo(format_table(res.bench, name), nl=False)

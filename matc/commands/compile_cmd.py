@@ -3,9 +3,10 @@ from __future__ import annotations
 
 import click
 
-from ..compiler import compile_paths, emit
-from ..diagnostics import Severity
-from .common import INPUT_KINDS, color_option, guard_outputs, input_kind, show, trouble, write_output
+from .. import api
+from ..diagnostics import MatcError, Severity, exit_status
+from .common import guard_outputs, show, write_file, write_output
+from .options import INPUT_KINDS, color_option, input_kind
 
 TARGETS = ["bytes", "json"]
 
@@ -63,40 +64,23 @@ def command(files, target, out, opt, emit_what, node_id, create_node, real64_ord
     errors (nothing is written), 2 usage or I/O trouble.
     """
     guard_outputs([out, interface_out], [*files, scene])
-    res = compile_paths(files, optimise=opt > 0, emit_ir=emit_what == "ir",
-                        kind=input_kind(input_format), materials=materials, scene=scene)
+    res = api.compile(files, target=target, optimise=opt > 0, emit_ir=emit_what == "ir",
+                      input_format=input_kind(input_format), materials=materials, scene=scene, node_id=node_id,
+                      create_node=create_node, real64_order=real64_order, glsl_version=glsl_version,
+                      glsl_form=glsl_form, glsl_output=glsl_output, glsl_side=glsl_side,
+                      interface=interface_out is not None)
     show(res.diagnostics, color)
-    if emit_what == "ir":
-        text = "".join(f";; {m} after {p}\n{t}\n" for m, p, t in res.ir_dumps)
-        write_output(out, text)
-        raise SystemExit(1 if res.program is None else 0)
-    if res.program is None:
+    if res.stage == "check" and emit_what != "ir":
         n = sum(1 for d in res.diagnostics if d.level >= Severity.ERROR)
         click.echo(f"matc: {n} error{'s' if n != 1 else ''}; nothing written", err=True)
-        raise SystemExit(2 if trouble(res.diagnostics) else 1)
-    if target == "glsl":
-        from ..backends.glsl import emit_glsl_cli
-        from ..diagnostics import MatcError
+    elif res.stage == "emit" and target != "glsl":
+        click.echo("matc: nothing written", err=True)
+    if res.output is not None:
         try:
-            # the scene's lights, environment, layers and choices become the
-            # uniforms' initial values and the compute form's bake plane
-            context = None
-            if scene:
-                from ..scene import load_scene
-                context = load_scene(scene).context()
-            data = emit_glsl_cli(res.program, version=glsl_version, form=glsl_form,
-                                 output=glsl_output, side=glsl_side, interface_out=interface_out,
-                                 material=materials[0] if materials else None, context=context)
-        except MatcError as e:     # E900 included: --interface-out that cannot be written
+            if res.interface is not None:
+                write_file(interface_out, res.interface)
+        except MatcError as e:     # --interface-out that cannot be written
             show(list(e.diagnostics), color)
-            raise SystemExit(2)
-    else:
-        from ..diagnostics import MatcError
-        try:
-            data = emit(res.program, target, node_id=node_id, create_node=create_node,
-                        real64_order=real64_order)
-        except MatcError as e:   # what the back-end cannot encode (node ids past the last)
-            show(list(e.diagnostics), color)
-            click.echo("matc: nothing written", err=True)
-            raise SystemExit(2 if trouble(e.diagnostics) else 1)
-    write_output(out, data, binary=(target == "bytes"))
+            raise SystemExit(exit_status(e.diagnostics))
+        write_output(out, res.output, binary=(target == "bytes" and emit_what != "ir"))
+    raise SystemExit(res.exit_status())

@@ -6,9 +6,11 @@ import sys
 
 import click
 
-from ..diagnostics import MatcError, diag
+from .. import api
+from ..diagnostics import MatcError, exit_status
 from ..display import display_path
-from .common import color_option, show
+from .common import show, write_file
+from .options import color_option
 
 
 @click.command("fmt")
@@ -25,55 +27,32 @@ def command(files, check, show_diff, color):
     Exit status: 0 done (or, with --check, nothing would change), 1 a file has
     syntax errors (or, with --check, would change), 2 usage or I/O trouble.
     """
-    from ..format import format_source
-    from ..inputs import read_text
-
-    changed, failed, trouble = [], False, False
+    changed, diags = [], []
     for path in files:
-        name = "<stdin>" if path == "-" else path
-        text, errs = read_text(path)
-        if text is None:
-            show(errs, color)
-            trouble = trouble or any(d.span is None for d in errs)
-            failed = failed or any(d.span is not None for d in errs)
+        res = api.fmt(path)
+        show(res.diagnostics, color)
+        diags += res.diagnostics
+        if res.text is None:
             continue
-        from ..report import remember_source
-        remember_source(name, text)
-        try:
-            new = format_source(text, name)
-        except MatcError as e:
-            show(list(e.diagnostics), color)
-            failed = True
-            continue
+        name, new = res.name, res.text
         if path == "-" and not (check or show_diff):
             sys.stdout.write(new)
             sys.stdout.flush()
             continue
-        if new == text:
+        if not res.changed:
             continue
         changed.append(name)
         if show_diff:
-            sys.stdout.writelines(difflib.unified_diff(text.splitlines(True), new.splitlines(True),
+            sys.stdout.writelines(difflib.unified_diff(res.original.splitlines(True), new.splitlines(True),
                                                        f"{name}", f"{name} (formatted)"))
         elif check:
             click.echo(f"would reformat {display_path(name)}")
         else:
             try:
-                _replace(path, new.encode("utf-8"))
+                write_file(path, new, in_place=True)     # only a regular file is rewritten
             except MatcError as e:      # E900: not a regular file, or it cannot be written
                 show(list(e.diagnostics), color)
-                trouble = True
+                diags += e.diagnostics
                 continue
             click.echo(f"reformatted {display_path(name)}", err=True)
-    if trouble:
-        raise SystemExit(2)
-    if failed or (check and changed):
-        raise SystemExit(1)
-    raise SystemExit(0)
-
-
-def _replace(path: str, data: bytes) -> None:
-    """Write ``data`` over ``path`` atomically, keeping the file's mode, owner
-    and group, and a symlink a symlink; only a regular file is rewritten."""
-    from ..atomic import write_atomic
-    write_atomic(path, data, in_place=True)
+    raise SystemExit(exit_status(diags, findings=check and bool(changed)))

@@ -5,10 +5,11 @@ import sys
 
 import click
 
-from ..compiler import lint_paths
+from .. import api
 from ..diagnostics import Severity
 from ..report import FORMATS
-from .common import INPUT_KINDS, color_option, guard_outputs, input_kind, trouble, use_color, write_output
+from .common import guard_outputs, use_color, write_output
+from .options import INPUT_KINDS, color_option, input_kind
 
 FAIL_ON = {"error": Severity.ERROR, "warning": Severity.WARNING, "note": Severity.NOTE, "never": None}
 
@@ -34,7 +35,8 @@ def command(files, fmt, fail_on, out, input_format, color, scene=None):
     trouble.
     """
     guard_outputs([out], [*files, scene])
-    diags = lint_paths(files, kind=input_kind(input_format), scene=scene)
+    res = api.lint(files, input_format=input_kind(input_format), scene=scene)
+    diags = res.diagnostics
     if fmt == "text":
         text = FORMATS["text"](diags, color=use_color(color, sys.stdout) if out in (None, "-") else False)
         counts = {s: sum(1 for d in diags if d.level == s) for s in Severity}
@@ -45,7 +47,4 @@ def command(files, fmt, fail_on, out, input_format, color, scene=None):
     else:
         text = FORMATS[fmt](diags)
     write_output(out, text)
-    if trouble(diags):
-        raise SystemExit(2)
-    limit = FAIL_ON[fail_on]
-    raise SystemExit(1 if limit is not None and any(d.level >= limit for d in diags) else 0)
+    raise SystemExit(res.exit_status(fail_on=FAIL_ON[fail_on]))

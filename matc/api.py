@@ -1,0 +1,144 @@
+"""The library API: what each ``matc`` command does, as a function that
+returns a result instead of printing, exiting or writing standard output.
+The commands (matc/commands/) are this plus option parsing and rendering.
+
+An input is a path, "-" (standard input) or a :class:`Source` (text or bytes
+with a name).  Every result has ``.diagnostics`` (matc.diagnostics.Diagnostic,
+formatted only by matc.report), ``.ok`` (no error among them) and
+``.exit_status()`` (what the command would exit with, by the one rule in
+matc.diagnostics.exit_status).  Importing this module loads neither numpy
+nor OpenImageIO; bake_texture, render_preview and bench load them when called.
+
+    compile(sources, target=...)  -> Compiled   bytes / JSON / GLSL       matc compile
+    lint(sources)                 -> Linted     every diagnostic          matc lint
+    fmt(source)                   -> Formatted  the canonical layout      matc fmt
+    import_(source)               -> Imported   matc source from data     matc import
+    bake_texture(source, out)     -> Baked      a texture (file or array) matc bake
+    render_preview(source, out)   -> Previewed  a lit sphere              matc preview
+    bench(source, sizes=...)      -> Benched    speed against accuracy    matc bench
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+from .compiler import compile_paths, emit, lint_paths
+from .diagnostics import MatcError, Outcome, exit_status
+from .importer import Imported, import_source as import_
+from .inputs import Source, read_text, source_name
+from .ir import Program
+from .render import Baked, Benched, ContextOptions, Previewed, bake_texture, bench, render_preview
+
+__all__ = ["Source", "ContextOptions", "exit_status", "compile", "lint", "fmt", "import_", "bake_texture",
+           "render_preview", "bench", "Compiled", "Linted", "Formatted", "Imported", "Baked", "Previewed",
+           "Benched"]
+
+
+def _sources(sources) -> list:
+    """One input or a sequence of them, as a list."""
+    if isinstance(sources, (list, tuple)):
+        return list(sources)
+    return [sources]
+
+
+@dataclass
+class Compiled(Outcome):
+    """What compiling gave.  ``output``: the target's bytes (GLSL and JSON as
+    UTF-8), or with ``emit_ir`` the graph after each pass as text; None when
+    the input has errors or the back-end refused (``stage`` says which:
+    "check" or "emit")."""
+    output: Optional[bytes] = None
+    program: Optional[Program] = None
+    diagnostics: list = field(default_factory=list)
+    interface: Optional[str] = None     # glsl with interface=True: the interface as JSON text
+    stage: Optional[str] = None
+
+
+def compile(sources, *, target: str = "bytes", optimise: bool = True, emit_ir: bool = False,
+            input_format: Optional[str] = None, materials: Optional[Sequence[str]] = None, scene=None,
+            node_id: int = 0, create_node: bool = False, real64_order: str = "reference",
+            glsl_version: str = "450", glsl_form: str = "functions", glsl_output: str = "color",
+            glsl_side: str = "front", interface: bool = False) -> Compiled:
+    """Read, check and optimise ``sources`` (``optimise=False``: -O0, check only)
+    and emit ``target``: "bytes" (Verse protocol), "json" or "glsl".
+    ``scene`` (a scene file) prunes each material to what it renders; for GLSL
+    its context gives the uniforms' initial values.  The other keywords are
+    matc-compile(1)'s options of the same names."""
+    res = compile_paths(_sources(sources), optimise=optimise, emit_ir=emit_ir, kind=input_format,
+                        materials=materials, scene=scene)
+    got = Compiled(program=res.program, diagnostics=list(res.diagnostics))
+    if emit_ir:
+        got.output = "".join(f";; {m} after {p}\n{t}\n" for m, p, t in res.ir_dumps).encode("utf-8")
+        got.stage = "check" if res.program is None else None
+        return got
+    if res.program is None:
+        got.stage = "check"
+        return got
+    try:
+        if target == "glsl":
+            got.output, got.interface = _glsl(res.program, glsl_version, glsl_form, glsl_output, glsl_side,
+                                              materials, scene, interface)
+        else:
+            got.output = emit(res.program, target, node_id=node_id, create_node=create_node,
+                              real64_order=real64_order)
+    except MatcError as e:      # what the back-end cannot encode (node ids past the last, say)
+        got.diagnostics.extend(e.diagnostics)
+        got.stage = "emit"
+    return got
+
+
+def _glsl(program, version, form, output, side, materials, scene, interface):
+    from .backends.glsl import emit_glsl, interface_json
+    # the scene's lights, environment, layers and choices become the uniforms'
+    # initial values and the compute form's bake plane
+    context = None
+    if scene:
+        from .scene import load_scene
+        context = load_scene(scene).context()
+    res = emit_glsl(program, version=version, form=form, output=output, side=side,
+                    material=materials[0] if materials else None, context=context, source_name=program.source)
+    # backslashreplace: a file name that was not UTF-8
+    return res.source.encode("utf-8", "backslashreplace"), interface_json(res) if interface else None
+
+
+@dataclass
+class Linted(Outcome):
+    """Every diagnostic of the inputs, sorted; ``exit_status(fail_on=...)``
+    takes lint's --fail-on as a Severity (None: never)."""
+    diagnostics: list = field(default_factory=list)
+
+
+def lint(sources, *, input_format: Optional[str] = None, scene=None) -> Linted:
+    """Every diagnostic for ``sources``: errors, then what is legal but
+    suspicious (after ``scene``, a scene file, as for compile)."""
+    return Linted(lint_paths(_sources(sources), kind=input_format, scene=scene))
+
+
+@dataclass
+class Formatted(Outcome):
+    """One input in the canonical layout.  ``original`` is None when it could
+    not be read, ``text`` None when it could not be formatted (syntax errors)."""
+    name: str
+    original: Optional[str] = None
+    text: Optional[str] = None
+    diagnostics: list = field(default_factory=list)
+
+    @property
+    def changed(self) -> bool:
+        return self.text is not None and self.text != self.original
+
+
+def fmt(source) -> Formatted:
+    """``source`` (matc language text) in the one canonical layout: comments
+    kept, the compiled graph unchanged, formatting twice changes nothing."""
+    from .format import format_source
+    from .report import remember_source
+    name = source_name(source)
+    text, errors = read_text(source)
+    if text is None:
+        return Formatted(name, diagnostics=errors)
+    remember_source(name, text)
+    try:
+        return Formatted(name, text, format_source(text, name))
+    except MatcError as e:
+        return Formatted(name, text, diagnostics=list(e.diagnostics))

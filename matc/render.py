@@ -1,0 +1,274 @@
+"""Bake, preview and bench runs, from a source to pixels or a file: the one
+code path behind ``matc bake``, ``matc preview``, ``matc bench`` and their
+library calls (matc.api).
+
+A run compiles its source, picks one material, builds the bake context that
+the options describe on top of the scene file's, checks that the material
+reads nothing the context lacks, and only then bakes.  Nothing here prints
+or exits: every problem is a diagnostic in the result (see
+matc.diagnostics.exit_status for what it makes the exit status).
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+from dataclasses import dataclass, field
+from typing import Callable, Optional, Sequence
+
+from .atomic import guard_outputs
+from .compiler import compile_paths
+from .diagnostics import MatcError, Outcome, diag
+from .inputs import ReadError, Source, read_source, sniff, source_path
+
+
+@dataclass(frozen=True)
+class ContextOptions:
+    """The bake context as the command line spells it (matc-bake(1)): a scene
+    file and spec strings over it.  Later specs win; none given keeps the
+    scene's (or the default) context."""
+    scene: Optional[str] = None                 # a scene file (JSON)
+    layers: Sequence[str] = ()                  # NAME=SOURCE
+    bitmaps: Sequence[str] = ()                 # NODE=FILE
+    lights: Sequence[str] = ()                  # directional:X,Y,Z[:R,G,B], point:..., none
+    environment: Optional[str] = None           # uniform:R,G,B, sky:..., image:FILE
+    time: Optional[float] = None                # the value of animation fragments
+    alternative: Optional[str] = None           # "a" or "b" for every alternative
+
+    def files(self) -> list:
+        """Every file these options read (to refuse one as an output)."""
+        return [self.scene, *(spec.partition("=")[2] for spec in self.bitmaps if "=" in spec),
+                self.environment[len("image:"):] if self.environment and self.environment.startswith("image:")
+                else None]
+
+
+@dataclass
+class Baked(Outcome):
+    diagnostics: list = field(default_factory=list)
+    material: Optional[str] = None      # the material baked
+    result: Optional[object] = None     # matc.bake.BakeResult, when written to a file
+    pixels: Optional[object] = None     # (height, width, channels) array, when baked to memory
+
+
+@dataclass
+class Previewed(Outcome):
+    diagnostics: list = field(default_factory=list)
+    material: Optional[str] = None
+    pixels: Optional[object] = None     # (size, size, 3) linear float64
+
+
+@dataclass
+class Benched(Outcome):
+    diagnostics: list = field(default_factory=list)
+    material: Optional[str] = None
+    bench: Optional[object] = None      # matc.benchmark.Bench
+
+
+# --------------------------------------------------------------------------- one material and its context
+
+
+def _shown(source) -> str:
+    return source.name if isinstance(source, Source) else str(source)
+
+
+def _scene(options: ContextOptions):
+    from .scene import load_scene
+    return load_scene(options.scene) if options.scene else None
+
+
+def load_material(source, material: Optional[str], input_format: Optional[str], scene, verb: str, diags: list):
+    """Compile ``source`` and pick its one material (or ``material``); the
+    compile's diagnostics go into ``diags``; None when the source has errors.
+    MatcError E901 when there is no material, or several and none chosen."""
+    res = compile_paths([source], kind=input_format, materials=[material] if material else None, scene=scene)
+    diags.extend(res.diagnostics)
+    if res.program is None:
+        return None
+    mats = res.program.materials
+    if not mats:
+        raise MatcError([diag("E901", f"{_shown(source)} has no material to {verb}")])
+    if len(mats) > 1:
+        raise MatcError([diag("E901", f"{_shown(source)} has {len(mats)} materials "
+                                      f"({', '.join(m.name for m in mats)}); choose one with --material")])
+    return mats[0]
+
+
+def build_context(scene, options: ContextOptions, alternative: Optional[str] = None, base_bitmaps=None):
+    """The bake context ``options`` describe, on top of the scene's (MatcError
+    E901 on bad specs).  ``base_bitmaps`` (a VML input's own bitmap nodes) sit
+    under the scene's and the options'."""
+    from . import context as ctxmod
+    ctx = scene.context() if scene else ctxmod.BakeContext()
+    ch: dict = {}
+    if options.layers:
+        new = dict(ctx.layers)
+        for spec in options.layers:
+            name, src = ctxmod.parse_layer(spec)
+            if src is None:
+                new.pop(name, None)
+            else:
+                new[name] = src
+        ch["layers"] = new
+    if options.bitmaps or base_bitmaps:
+        ch["bitmaps"] = {**(base_bitmaps or {}), **ctx.bitmaps,
+                         **dict(ctxmod.parse_bitmap(b) for b in options.bitmaps)}
+    if options.lights:
+        ch["lights"] = tuple(l for l in (ctxmod.parse_light(s) for s in options.lights) if l is not None)
+    if options.environment:
+        ch["environment"] = ctxmod.parse_environment(options.environment)
+    if alternative:
+        ch["alternative"] = alternative
+        ch["alternatives"] = {}
+    if options.time is not None:
+        ch["time"] = options.time
+    return ctx.replace(**ch)
+
+
+def vml_bitmaps(source, input_format: Optional[str]) -> dict:
+    """The bitmap nodes of a VML input, as images the evaluator reads (the same
+    pixels `matc import` writes out as EXR)."""
+    if source == "-" or input_format not in (None, "vml"):
+        return {}
+    try:
+        data = read_source(source)
+    except ReadError:           # reported when the materials are read
+        return {}
+    name = _shown(source)
+    if input_format is None and sniff(name, data) != "vml":
+        return {}
+    from .evaluate import Image
+    from .frontend.vml import load_vml_scene
+    out = {}
+    for node, bm in sorted(load_vml_scene(data, name).bitmaps.items()):
+        try:
+            px, channels = bm.image(0)
+        except (ValueError, IndexError, KeyError):   # an empty or ragged bitmap: reported by the reader
+            continue
+        out[node] = Image(f"{name}#n{node}", px, tuple(channels))
+    return out
+
+
+def _sha256(source) -> Optional[str]:
+    if source == "-":
+        return None
+    try:
+        return hashlib.sha256(read_source(source)).hexdigest()
+    except ReadError:
+        return None
+
+
+def _guard(out: Optional[str], source, options: ContextOptions) -> None:
+    """E900 before any work for an output that is one of the run's inputs."""
+    if out is not None:
+        guard_outputs([out], [source_path(source), *options.files()])
+
+
+# --------------------------------------------------------------------------- the runs
+
+
+def bake_texture(source, out: Optional[str] = None, *, settings=None, material: Optional[str] = None,
+                 context: Optional[ContextOptions] = None, normal: Optional[str] = None,
+                 view: Optional[str] = None, input_format: Optional[str] = None,
+                 progress: Optional[Callable[[str, int, int], None]] = None) -> Baked:
+    """Bake ``source``'s material (matc.bake.BakeSettings ``settings``) over the
+    bake plane: to ``out`` (.exr or .png, atomically) or, when ``out`` is None,
+    to ``Baked.pixels``.  ``normal`` and ``view`` are X,Y,Z specs of the
+    plane's normal and the direction to the viewer.  ``progress(material,
+    rows_done, rows_total)`` is called after each band of a file bake."""
+    from .bake import BakeSettings
+    settings = settings or BakeSettings()
+    options = context or ContextOptions()
+    got = Baked()
+    try:
+        _guard(out, source, options)
+        from . import context as ctxmod
+        sc = _scene(options)
+        if sc is not None and options.alternative:
+            # the options override the scene, also for the paths compile takes
+            sc = dataclasses.replace(sc, alternative=options.alternative, alternatives={})
+        mat = load_material(source, material, input_format, sc, "bake", got.diagnostics)
+        if mat is None:
+            return got
+        got.material = mat.name
+        ctx = build_context(sc, options, options.alternative, base_bitmaps=vml_bitmaps(source, input_format))
+        ch: dict = {}
+        if normal:
+            ch["normal"] = ctxmod.normalize(ctxmod.parse_numbers(normal, 3, "--normal"), "normal")
+        if view:
+            ch["view"] = ctxmod.normalize(ctxmod.parse_numbers(view, 3, "--view"), "view direction")
+        ctx = ctx.replace(**ch)
+
+        from .bake import bake_array, bake_to_file, check_settings, file_kind
+        from .evaluate import check_context
+        check_settings(settings)
+        if out is not None:
+            file_kind(out)
+        missing = check_context(mat, settings.output, settings.side, ctx)
+        if missing:
+            got.diagnostics.extend(missing)
+            return got
+        if out is None:
+            got.pixels = bake_array(mat, settings, ctx)
+        else:
+            rows = (lambda done, total: progress(mat.name, done, total)) if progress else None
+            got.result = bake_to_file(mat, settings, out, ctx, source_sha256=_sha256(source), progress=rows)
+    except MatcError as e:
+        got.diagnostics.extend(e.diagnostics)
+    return got
+
+
+def render_preview(source, out: Optional[str] = None, *, settings=None, material: Optional[str] = None,
+                   context: Optional[ContextOptions] = None, input_format: Optional[str] = None) -> Previewed:
+    """``source``'s material on a lit, cut-away sphere over a checker
+    (matc.preview.PreviewSettings ``settings``): written to ``out`` (.png or
+    .exr) when given; the linear pixels in ``Previewed.pixels`` either way."""
+    from .preview import PreviewSettings, image_kind, preview_to_file, render
+    settings = settings or PreviewSettings()
+    options = context or ContextOptions()
+    got = Previewed()
+    try:
+        _guard(out, source, options)
+        sc = _scene(options)
+        settings.check()
+        if out is not None:
+            image_kind(out)
+        mat = load_material(source, material, input_format, sc, "preview", got.diagnostics)
+        if mat is None:
+            return got
+        got.material = mat.name
+        ctx = build_context(sc, options, options.alternative, base_bitmaps=vml_bitmaps(source, input_format))
+        got.pixels = preview_to_file(mat, out, settings, ctx) if out is not None else render(mat, settings, ctx)
+    except MatcError as e:
+        got.diagnostics.extend(e.diagnostics)
+    return got
+
+
+def bench(source, *, material: Optional[str] = None, context: Optional[ContextOptions] = None,
+          input_format: Optional[str] = None, progress: Optional[Callable[[str, str], None]] = None,
+          **grid) -> Benched:
+    """Bake ``source``'s material over a grid of settings and compare each
+    bake with a float64, 64-sample reference: ``grid`` holds the keywords of
+    matc.benchmark.run_bench (output, side, sizes, samples, precisions,
+    repeat, memory; None keeps its default).  The grid chooses the paths of
+    alternatives, so ``context.alternative`` is not used.  ``progress(material,
+    text)`` is told what runs next."""
+    options = context or ContextOptions()
+    grid = {k: v for k, v in grid.items() if v is not None}
+    got = Benched()
+    try:
+        sc = _scene(options)
+        mat = load_material(source, material, input_format, sc, "bench", got.diagnostics)
+        if mat is None:
+            return got
+        got.material = mat.name
+        ctx = build_context(sc, options, base_bitmaps=vml_bitmaps(source, input_format))
+        from .benchmark import run_bench
+        from .evaluate import check_context
+        missing = check_context(mat, grid.get("output", "color"), grid.get("side", "front"), ctx)
+        if missing:
+            got.diagnostics.extend(missing)
+            return got
+        told = (lambda text: progress(mat.name, text)) if progress else None
+        got.bench = run_bench(mat, ctx, progress=told, **grid)
+    except MatcError as e:
+        got.diagnostics.extend(e.diagnostics)
+    return got
