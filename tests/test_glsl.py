@@ -370,7 +370,8 @@ def test_cli_scene_gives_the_compute_form_its_layers_and_lights(tmp_path):
     src.write_text('material m {\n output color(front: geometry("a", "b", "c") * light(direct))\n}\n')
     args = [sys.executable, "-m", "matc", "compile", "-t", "glsl", "--glsl-form", "compute", str(src)]
     r = subprocess.run(args, capture_output=True, text=True)
-    assert r.returncode == 2 and "E700" in r.stderr and "--scene" in r.stderr
+    # a layer the context lacks is the material's fault (exit 1), as for bake and compile --scene
+    assert r.returncode == 1 and "E700" in r.stderr and "--scene" in r.stderr
     r = subprocess.run(args + ["--scene", str(scene)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "s.layer_a = vec3(u);" in r.stdout and "s.layer_c = vec3(0.5);" in r.stdout
