@@ -1,4 +1,4 @@
-"""The ``matc`` command: a thin click layer over matc.compiler and friends.
+"""The ``matc`` command: a thin click layer over the library API (matc.api).
 
 Subcommands live one per module in matc/commands/ and are imported only when
 used, so ``matc lint`` never pays for the imports of ``matc bake``.
