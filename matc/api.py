@@ -61,7 +61,7 @@ def compile(sources, *, target: str = "bytes", optimise: bool = True, emit_ir: b
             glsl_side: str = "front", interface: bool = False) -> Compiled:
     """Read, check and optimise ``sources`` (``optimise=False``: -O0, check only)
     and emit ``target``: "bytes" (Verse protocol), "json" or "glsl".
-    ``scene`` (a scene file) prunes each material to what it renders; for GLSL
+    ``scene`` (a scene file or matc.scene.Scene) prunes each material to what it renders; for GLSL
     its context gives the uniforms' initial values.  The other keywords are
     matc-compile(1)'s options of the same names."""
     res = compile_paths(_sources(sources), optimise=optimise, emit_ir=emit_ir, kind=input_format,
@@ -92,9 +92,11 @@ def _glsl(program, version, form, output, side, materials, scene, interface):
     # the scene's lights, environment, layers and choices become the uniforms'
     # initial values and the compute form's bake plane
     context = None
-    if scene:
+    if isinstance(scene, str):
         from .scene import load_scene
         context = load_scene(scene).context()
+    elif scene is not None:         # a matc.scene.Scene
+        context = scene.context()
     res = emit_glsl(program, version=version, form=form, output=output, side=side,
                     material=materials[0] if materials else None, context=context, source_name=program.source)
     # backslashreplace: a file name that was not UTF-8
