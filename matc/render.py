@@ -112,7 +112,7 @@ def build_context(scene, options: ContextOptions, alternative: Optional[str] = N
         ch["bitmaps"] = {**(base_bitmaps or {}), **ctx.bitmaps,
                          **dict(ctxmod.parse_bitmap(b) for b in options.bitmaps)}
     if options.lights:
-        ch["lights"] = tuple(l for l in (ctxmod.parse_light(s) for s in options.lights) if l is not None)
+        ch["lights"] = tuple(light for light in map(ctxmod.parse_light, options.lights) if light is not None)
     if options.environment:
         ch["environment"] = ctxmod.parse_environment(options.environment)
     if alternative:

@@ -11,7 +11,6 @@ from pathlib import Path
 import pytest
 
 import matc
-from matc import api
 from matc.diagnostics import CODES, INPUT, READ, TROUBLE, Severity, diag, exit_status
 from matc.ir import Span
 
