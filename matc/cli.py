@@ -1,4 +1,4 @@
-"""The ``matc`` command: a thin click layer over matc.compiler and friends.
+"""The ``matc`` command: a thin click layer over the library API (matc.api).
 
 Subcommands live one per module in matc/commands/ and are imported only when
 used, so ``matc lint`` never pays for the imports of ``matc bake``.
@@ -104,9 +104,8 @@ def _run(argv) -> int:
     """The command's exit status; whatever it raised, reported in one line."""
     import signal
     from . import streams
-    from .atomic import Interrupted, forget_inputs
+    from .atomic import Interrupted
     from .diagnostics import MatcError
-    forget_inputs()
     if argv is not None and any("\0" in os.fsdecode(a) for a in argv):
         # Only a caller in-process can pass one (a real argv cannot hold NUL); no
         # path or option can, and os.stat would raise inside click.
@@ -127,9 +126,10 @@ def _run(argv) -> int:
         cause = e.__cause__ or e.__context__
         rc = _interrupted(cause.signum if isinstance(cause, Interrupted) else signal.SIGINT)
     except MatcError as e:
-        from .commands.common import exit_status, show
+        from .commands.common import show
+        from .diagnostics import exit_status
         show(list(e.diagnostics))
-        rc = exit_status(e.diagnostics)
+        rc = exit_status(e.diagnostics) or EXIT_TROUBLE     # it stopped the run: never success
     except BrokenPipeError:
         # The reader went away (matc ... | head): not an error worth a message.
         streams.silence_stdout()
