@@ -13,35 +13,48 @@ Engines: ``ENGINES`` maps a name to a function
 
 that returns the box-filtered colour of pixel rows ``rows = (first, end)``;
 an engine whose function has ``thread_safe = True`` gets bands on several
-threads at once (see bake_bands), any other one band at a time.
-"numpy" is :func:`numpy_engine`.  Another engine registers itself by adding
-to ENGINES from its own module, which :func:`get_engine` imports on demand as
-``matc.engine_<name>`` (so ``--engine gl`` loads ``matc/engine_gl.py``).
+threads at once (see bake_bands), any other one band at a time.  Optional
+attributes: ``start(material, settings, context)`` returns the function of
+``rows`` for one whole bake (set up once: a compiled shader), with an
+optional ``close()``; ``band_points``, the band size it prefers;
+``unusable(settings)``, why it cannot bake ``settings`` here (None: it can).
+"numpy" is :func:`numpy_engine`, the reference.  A plug-in registers itself
+from its own module ``matc.engine_<name>`` (see matc.engines), which
+:func:`get_engine` imports on demand (so ``--engine gl`` loads
+``matc/engine_gl.py``).  ``auto`` picks one (:func:`resolve_engine`): the
+first of engines.AUTO_ORDER that can bake the settings, so gl where a GL
+driver answers and the bake is float32, numpy otherwise.
 
 Outputs: colour bakes have channels R, G, B; a displacement bake is one
 channel Y holding ``(R + G + B) / 3`` (the published text's distance,
 computed as ((R + G) + B) / 3 in the bake's precision).  EXR files are half or
 float, zip-compressed (lossless), with metadata ``matc:source_sha256``,
-``matc:material``, ``matc:version`` and ``matc:settings`` (JSON).  PNG files
+``matc:material``, ``matc:version``, ``matc:settings`` (JSON, the engine as
+asked) and ``matc:engine`` (the engine that baked it).  Scanlines are written
+on a thread of their own while the next bands are evaluated.  PNG files
 are 8-bit: colour through the sRGB transfer function, displacement linear,
 both clipped to [0, 1], NaN written as 0.
 """
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import os
+import queue
+import threading
 import time
 from dataclasses import dataclass
 from typing import Callable, Iterator, Optional
 
 import numpy as np
 
-from . import __version__
+from . import __version__, engines
 from .atomic import atomic_path, write_error
 from .context import BakeContext
 from .diagnostics import MatcError, diag
+from .display import display
 from .evaluate import evaluate, image_size_problems, plane_points, sample_offsets
 from .ir import Material
 
@@ -85,6 +98,7 @@ class BakeResult:
     channels: tuple
     constant: Optional[tuple]       # the value when every pixel is the same
     seconds: float
+    engine: str = ""                # the engine that baked it (auto resolved)
 
 
 # --------------------------------------------------------------------------- engines
@@ -110,15 +124,42 @@ ENGINES: dict[str, Callable] = {"numpy": numpy_engine}
 
 
 def get_engine(name: str) -> Callable:
+    """The engine function called ``name`` (a plug-in is imported and registered
+    on first use).  E901, naming the engines installed here, when there is none."""
     if name not in ENGINES:
-        import importlib
-        try:
-            importlib.import_module(f"matc.engine_{name}")
-        except ImportError:
-            pass
+        mod = engines.plugin(name)
+        if mod is not None and mod.installed():
+            mod.register(ENGINES)
     if name not in ENGINES:
-        raise MatcError([diag("E901", f"no bake engine '{name}' (this matc has: {', '.join(sorted(ENGINES))})")])
+        have = [n for n in engines.installed() if n != engines.AUTO]
+        have += sorted(set(ENGINES) - set(have))        # registered by hand (tests, other code)
+        raise MatcError([diag("E901", f"no bake engine '{display(name)}' (this matc has: "
+                                      f"{', '.join([engines.AUTO, *have])})")])
     return ENGINES[name]
+
+
+def resolve_engine(settings: BakeSettings) -> tuple[str, list[str]]:
+    """The engine that bakes ``settings`` (``auto`` resolved) and, for auto,
+    why each engine before it was passed over (one line each, for a -v note).
+    Asking for auto never fails and never prints: an engine that is not
+    installed, or whose ``unusable(settings)`` gives a reason (gl: no GL
+    driver, float64), is skipped."""
+    if settings.engine != engines.AUTO:
+        get_engine(settings.engine)
+        return settings.engine, []
+    passed: list[str] = []
+    for name in engines.AUTO_ORDER:
+        if name == engines.REFERENCE:
+            break
+        try:
+            why = getattr(get_engine(name), "unusable", lambda s: None)(settings)
+        except MatcError:
+            why = "not installed"
+        if why is None:
+            return name, passed
+        passed.append(f"{name}: {why}")
+    return engines.REFERENCE, passed
+
 
 
 # --------------------------------------------------------------------------- bands
@@ -158,27 +199,77 @@ def _workers() -> int:
     return max(1, min(8, os.cpu_count() or 1))
 
 
+@dataclass
+class StartedEngine:
+    """An engine set up for one bake: ``band(rows)`` is a band's colour."""
+    name: str                       # the engine that bakes (auto resolved)
+    description: str                # for the file's metadata: the name, and the GL renderer
+    band: Callable
+    thread_safe: bool
+    band_points: int
+    passed_over: list               # auto: "name: why" for each engine it did not take
+
+    def close(self):
+        close = getattr(self.band, "close", None)
+        if close is not None:
+            close()
+
+
+def start_engine(material: Material, settings: BakeSettings, context: BakeContext) -> StartedEngine:
+    """Resolve ``settings.engine`` and set the engine up for this bake.  Under
+    auto an engine that fails to set up (a GL driver that refuses the shader)
+    gives way to numpy, which bakes everything; an engine asked for by name
+    reports its error."""
+    name, passed = resolve_engine(settings)
+    while True:
+        fn = get_engine(name)
+        start = getattr(fn, "start", None)
+        try:
+            band = start(material, settings, context) if start else functools.partial(fn, material, settings,
+                                                                                      context)
+            break
+        except (MatcError, RuntimeError) as e:
+            if settings.engine != engines.AUTO or name == engines.REFERENCE:
+                raise
+            why = e.diagnostics[0].message if isinstance(e, MatcError) and e.diagnostics else str(e)
+            passed.append(f"{name}: {why}")
+            name = engines.REFERENCE
+    detail = getattr(band, "description", "")
+    return StartedEngine(name, f"{name} ({detail})" if detail else name, band,
+                         bool(getattr(fn, "thread_safe", False)), getattr(fn, "band_points", BAND_POINTS), passed)
+
+
 def bake_bands(material: Material, settings: BakeSettings, context: Optional[BakeContext] = None, *,
-               band_points: int = BAND_POINTS, threads: Optional[int] = None
-               ) -> Iterator[tuple[int, int, np.ndarray]]:
+               band_points: Optional[int] = None, threads: Optional[int] = None,
+               started: Optional[StartedEngine] = None) -> Iterator[tuple[int, int, np.ndarray]]:
     """Yields (first row, end row, pixels (rows, width, channels)) top to bottom.
 
-    Bands are evaluated on ``threads`` worker threads (default: the CPU count,
-    at most 8, or $MATC_BAKE_THREADS); numpy releases the GIL in its loops.
-    Each band is computed on its own, so the result does not depend on the
-    thread count, and at most two bands per thread are in flight, so memory
-    stays bounded."""
+    ``started``: the engine already set up (start_engine), closed here at the
+    end; by default the settings' engine.  ``band_points``: points per band
+    (default: what the engine prefers).  A thread-safe engine's bands are
+    evaluated on ``threads`` worker threads (default: the CPU count, at most
+    8, or $MATC_BAKE_THREADS); numpy releases the GIL in its loops.  Each
+    band is computed on its own, so the result does not depend on the thread
+    count, and at most two bands per thread are in flight, so memory stays
+    bounded."""
     context = context or BakeContext()
     check_settings(settings)
-    engine = get_engine(settings.engine)
+    eng = started or start_engine(material, settings, context)
+    try:
+        yield from _bands(eng, settings, band_points or eng.band_points, threads)
+    finally:
+        eng.close()
+
+
+def _bands(eng: StartedEngine, settings: BakeSettings, band_points: int, threads: Optional[int]):
     step = band_rows(settings, band_points)
     bands = [(y0, min(settings.height, y0 + step)) for y0 in range(0, settings.height, step)]
 
     def run(rows):
-        return to_channels(engine(material, settings, context, rows), settings)
+        return to_channels(eng.band(rows), settings)
 
     n = threads or _workers()
-    if n <= 1 or len(bands) <= 1 or not getattr(engine, "thread_safe", False):
+    if n <= 1 or len(bands) <= 1 or not eng.thread_safe:
         for rows in bands:
             yield rows[0], rows[1], run(rows)
         return
@@ -205,7 +296,7 @@ def bake_bands(material: Material, settings: BakeSettings, context: Optional[Bak
 
 
 def bake_array(material: Material, settings: BakeSettings, context: Optional[BakeContext] = None,
-               *, band_points: int = BAND_POINTS) -> np.ndarray:
+               *, band_points: Optional[int] = None) -> np.ndarray:
     """The whole bake in memory: (height, width, channels) of the bake's dtype."""
     out = np.empty((settings.height, settings.width, len(settings.channels)), dtype=settings.dtype)
     for y0, y1, px in bake_bands(material, settings, context, band_points=band_points):
@@ -263,13 +354,16 @@ def file_kind(path: str) -> str:
 
 
 def metadata(material: Material, settings: BakeSettings, context: BakeContext,
-             source_sha256: Optional[str]) -> dict:
+             source_sha256: Optional[str], engine: str = "") -> dict:
+    """The file's attributes; ``engine``: the engine that baked it (settings
+    hold the one asked for, which may be auto)."""
     return {
         "Software": f"matc {__version__}",
         "matc:version": __version__,
         "matc:material": material.name,
         "matc:source_sha256": source_sha256 or "",
         "matc:settings": json.dumps({**settings.to_json(), "context": context.to_json()}, sort_keys=True),
+        "matc:engine": engine or settings.engine,
     }
 
 
@@ -313,9 +407,53 @@ class _Writer:
             raise write_error(self.path, f"cannot finish the image: {self.out.geterror().strip()}")
 
 
+class _Background:
+    """Writes bands on a thread of its own while the next ones are evaluated
+    (OpenImageIO releases the GIL while it compresses), at most ``depth``
+    bands waiting; the first error is raised in the caller's thread."""
+
+    def __init__(self, write: Callable, depth: int = 2):
+        self.write = write
+        self.todo: queue.Queue = queue.Queue(maxsize=depth)
+        self.error: Optional[BaseException] = None
+        self.thread = threading.Thread(target=self._loop, name="matc-write", daemon=True)
+        self.thread.start()
+
+    def _loop(self):
+        while (item := self.todo.get()) is not None:
+            if self.error is None:
+                try:
+                    self.write(*item)
+                except BaseException as e:      # handed to the caller's thread
+                    self.error = e
+
+    def put(self, *item):
+        self._raise()
+        self.todo.put(item)
+
+    def finish(self):
+        self.todo.put(None)
+        self.thread.join()
+        self._raise()
+
+    def abandon(self):
+        """Stop after the band being written; what waits is dropped."""
+        try:
+            while True:
+                self.todo.get_nowait()
+        except queue.Empty:
+            pass
+        self.todo.put(None)
+        self.thread.join()
+
+    def _raise(self):
+        if self.error is not None:
+            raise self.error
+
+
 def bake_to_file(material: Material, settings: BakeSettings, path: str, context: Optional[BakeContext] = None,
                  *, source_sha256: Optional[str] = None, progress: Optional[Callable[[int, int], None]] = None,
-                 band_points: int = BAND_POINTS) -> BakeResult:
+                 band_points: Optional[int] = None) -> BakeResult:
     """Bake to ``path`` (.exr or .png), atomically.  ``progress(rows_done,
     rows_total)`` is called after each band.  With ``settings.shrink_constant``
     a bake whose pixels are all equal is written as 1 x 1."""
@@ -323,28 +461,35 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
     check_settings(settings)
     kind = file_kind(path)
     t0 = time.perf_counter()
-    meta = metadata(material, settings, context, source_sha256)
+    eng = start_engine(material, settings, context)
+    meta = metadata(material, settings, context, source_sha256, eng.description)
     const = _Constancy()
     # atomic_path: E900 naming ``path`` for what cannot be written; the temporary
     # file goes on any exception and on SIGTERM, SIGINT and SIGHUP.
-    with atomic_path(path) as tmp:
-        w = _Writer(tmp, path, kind, settings, settings.width, settings.height, meta)
-        try:
-            for y0, y1, px in bake_bands(material, settings, context, band_points=band_points):
-                const.add(px)
-                w.write(y0, y1, px)
-                if progress is not None:
-                    progress(y1, settings.height)
-        except BaseException:
-            w.out.close()       # the file is discarded; its own errors do not matter
-            raise
-        w.close()
-        value = const.value()
-        width, height = settings.width, settings.height
-        if value is not None and settings.shrink_constant and (width, height) != (1, 1):
-            width = height = 1
-            w = _Writer(tmp, path, kind, settings, 1, 1, {**meta, "matc:shrunk_from":
-                                                          f"{settings.width}x{settings.height}"})
-            w.write(0, 1, np.asarray(value, dtype=settings.dtype).reshape(1, 1, -1))
+    try:
+        with atomic_path(path) as tmp:
+            w = _Writer(tmp, path, kind, settings, settings.width, settings.height, meta)
+            out = _Background(w.write)
+            try:
+                for y0, y1, px in bake_bands(material, settings, context, band_points=band_points, started=eng):
+                    const.add(px)
+                    out.put(y0, y1, px)
+                    if progress is not None:
+                        progress(y1, settings.height)
+                out.finish()
+            except BaseException:
+                out.abandon()
+                w.out.close()       # the file is discarded; its own errors do not matter
+                raise
             w.close()
-    return BakeResult(path, width, height, settings.channels, value, time.perf_counter() - t0)
+            value = const.value()
+            width, height = settings.width, settings.height
+            if value is not None and settings.shrink_constant and (width, height) != (1, 1):
+                width = height = 1
+                w = _Writer(tmp, path, kind, settings, 1, 1, {**meta, "matc:shrunk_from":
+                                                              f"{settings.width}x{settings.height}"})
+                w.write(0, 1, np.asarray(value, dtype=settings.dtype).reshape(1, 1, -1))
+                w.close()
+    finally:
+        eng.close()         # bake_bands closes it too; closing twice is harmless
+    return BakeResult(path, width, height, settings.channels, value, time.perf_counter() - t0, eng.name)

@@ -1,6 +1,16 @@
-"""``matc bake --engine gl``: bake.get_engine imports this module by name; the
-engine itself is matc.gl_engine.gl_bake_engine."""
-from .bake import ENGINES
-from .gl_engine import gl_bake_engine
+"""``matc bake --engine gl`` (and auto's first choice): the plug-in entry that
+matc.engines finds by name.  Importing it is cheap (no numpy, no moderngl);
+the engine itself is matc.gl_engine.gl_bake_engine."""
+from __future__ import annotations
 
-ENGINES["gl"] = gl_bake_engine
+import importlib.util
+
+
+def installed() -> bool:
+    """moderngl is importable (whether a GL driver answers is gl_engine's question)."""
+    return importlib.util.find_spec("moderngl") is not None
+
+
+def register(engines: dict) -> None:
+    from .gl_engine import gl_bake_engine
+    engines["gl"] = gl_bake_engine

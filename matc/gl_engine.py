@@ -9,6 +9,8 @@ the ``matc compile`` path.
 """
 from __future__ import annotations
 
+import os
+import threading
 import time
 from dataclasses import dataclass
 from typing import Optional
@@ -17,6 +19,7 @@ from .diagnostics import MatcError, diag
 
 _CONTEXT = None
 _CONTEXT_ERROR: Optional[str] = None
+_CONTEXT_THREAD: Optional[int] = None      # EGL makes the context current on the thread that made it
 
 
 class GlUnavailable(RuntimeError):
@@ -26,7 +29,7 @@ class GlUnavailable(RuntimeError):
 def gl_context():
     """A shared standalone moderngl context (EGL, GL 4.3 or later), created on
     first use.  Raises GlUnavailable with the reason when there is none."""
-    global _CONTEXT, _CONTEXT_ERROR
+    global _CONTEXT, _CONTEXT_ERROR, _CONTEXT_THREAD
     if _CONTEXT is not None:
         return _CONTEXT
     if _CONTEXT_ERROR is not None:
@@ -37,7 +40,7 @@ def gl_context():
     except Exception as e:      # moderngl raises plain Exceptions for driver trouble
         _CONTEXT_ERROR = f"no OpenGL 4.3 context through EGL: {e}"
         raise GlUnavailable(_CONTEXT_ERROR) from None
-    _CONTEXT = ctx
+    _CONTEXT, _CONTEXT_THREAD = ctx, threading.get_ident()
     return ctx
 
 
@@ -179,31 +182,50 @@ def evaluate_gl(material, output: str = "color", side: str = "front", *, points,
     context, through the ``points`` compute shader.  float32 only.  Raises
     MatcError as evaluate does (E700 missing layer or bitmap, E701 no such
     output side), GlUnavailable without a GL 4.3 context."""
-    import numpy as np
-    from .backends.glsl import emit_glsl
     from .context import BakeContext
     from .evaluate import check_context, output_root
-    from .ir import Program
 
     context = context or BakeContext()
     output_root(material, output, side)
     problems = check_context(material, output, side, context, points)
     if problems:
         raise MatcError(problems)
-    res = emit_glsl(Program((material,)), form="points", material=material.name, output=output,
-                    side=side, context=context)
-    info = res.interface["points"]
-    layers = {l["member"]: l["layer"] for l in res.interface["layers"]}
-    layout = [dict(item, layer=layers.get(item["member"])) for item in info["points"]["layout"]]
-    n = len(np.atleast_1d(points["u"]))
-    records = _records(material, points, context, layout, n)
-    ctx, shader = _shader(res.source, timings)
-    textures = _bind_scene(shader, res.interface, material, context, np.float32)
+    shader = _PointsShader(material, output, side, context, timings)
     try:
-        return _run(ctx, shader, records, info["points"]["stride_floats"], timings)
+        return shader(points, timings)
     finally:
-        for t in textures:
+        shader.close()
+
+
+class _PointsShader:
+    """The ``points`` form of one output side, emitted, compiled and bound once."""
+
+    def __init__(self, material, output, side, context, timings=None):
+        import numpy as np
+        from .backends.glsl import emit_glsl
+        from .ir import Program
+
+        res = emit_glsl(Program((material,)), form="points", material=material.name, output=output,
+                        side=side, context=context)
+        info = res.interface["points"]
+        layers = {l["member"]: l["layer"] for l in res.interface["layers"]}
+        self.layout = [dict(item, layer=layers.get(item["member"])) for item in info["points"]["layout"]]
+        self.stride = info["points"]["stride_floats"]
+        self.material, self.context = material, context
+        self.ctx, self.shader = _shader(res.source, timings)
+        self.textures = _bind_scene(self.shader, res.interface, material, context, np.float32)
+
+    def __call__(self, points, timings=None):
+        import numpy as np
+
+        n = len(np.atleast_1d(points["u"]))
+        records = _records(self.material, points, self.context, self.layout, n)
+        return _run(self.ctx, self.shader, records, self.stride, timings)
+
+    def close(self):
+        for t in self.textures:
             t.release()
+        self.textures = []
 
 
 def _run(ctx, shader, records, stride, timings):
@@ -269,24 +291,154 @@ def bake_image_gl(material, output: str = "color", side: str = "front", *, width
 
 # --------------------------------------------------------------------------- the bake engine
 
+#: Set to 0 (or off, no, false) to make GL unavailable to matc: auto bakes with numpy
+#: and --engine gl says why (tests use it; so can a machine whose driver misbehaves).
+GL_SWITCH = "MATC_GL"
+
+#: Points per band of a GL bake: one dispatch and one read-back each, so bigger
+#: than numpy's cache-sized bands; 4 MiB of rgba32f read back at a time.
+GL_BAND_POINTS = 1 << 18
+
+
+def gl_refusal() -> Optional[str]:
+    """Why matc cannot use GL here (None: it can).  Cheap after the first call,
+    never raises and never prints: $MATC_GL=0, moderngl missing, no EGL, no
+    GL 4.3 context, or a context made on another thread."""
+    if os.environ.get(GL_SWITCH, "").strip().lower() in ("0", "off", "no", "false"):
+        return f"turned off by ${GL_SWITCH}"
+    if _CONTEXT_THREAD is not None and _CONTEXT_THREAD != threading.get_ident():
+        return "the GL context belongs to another thread"
+    ok, why = gl_available()
+    return None if ok else why
+
+
+def _unusable(settings) -> Optional[str]:
+    if settings.precision != "float32":
+        return f"it computes in float32 (GLSL float), not {settings.precision}"
+    return gl_refusal()
+
+
+class _ComputeBands:
+    """One bake through the ``compute`` form, compiled once and dispatched band
+    by band (samples == 1).  The shipped form fills an image the size of the
+    bake; here its main is renamed and a new one offsets each invocation by the
+    band's first row, so bands of any height give the same pixels as one
+    dispatch over the whole plane, and memory stays bounded."""
+
+    def __init__(self, material, settings, context):
+        import numpy as np
+        from .backends.glsl import LOCAL_SIZE, emit_glsl
+        from .ir import Program
+
+        res = emit_glsl(Program((material,)), form="compute", material=material.name, output=settings.output,
+                        side=settings.side, context=context)
+        info = res.interface["compute"]
+        self.shader = _shader(_banded(res.source, info["image"]["name"], info["function"]), None)[1]
+        self.textures = _bind_scene(self.shader, res.interface, material, context, np.float32)
+        self.width, self.height = settings.width, settings.height
+        self.local = LOCAL_SIZE
+        self.images: dict = {}          # band height -> rgba32f texture
+        self.description = f"compute form, {gl_context().info.get('GL_RENDERER', '?')}"
+
+    def __call__(self, rows):
+        import numpy as np
+
+        y0, y1 = rows
+        n = y1 - y0
+        img = self.images.get(n)
+        if img is None:
+            img = self.images[n] = gl_context().texture((self.width, n), 4, dtype="f4")
+        img.bind_to_image(0, read=False, write=True)
+        self.shader[_ORIGIN].value = (0, y0)
+        self.shader[_WHOLE].value = (self.width, self.height)
+        lx, ly = self.local
+        self.shader.run((self.width + lx - 1) // lx, (n + ly - 1) // ly)
+        rgba = np.empty((n, self.width, 4), dtype=np.float32)
+        img.read_into(rgba)
+        return rgba[..., :3]
+
+    def close(self):
+        for t in (*self.textures, *self.images.values()):
+            t.release()
+        self.textures, self.images = [], {}
+
+
+_ORIGIN, _WHOLE = "matc_band_origin", "matc_band_whole"
+_BAKE_SURFACE = "MatcSurface matc_bake_surface(ivec2 p, ivec2 size)"
+
+
+def _banded(source: str, image: str, function: str) -> str:
+    """The compute form with a main that bakes rows [origin.y, origin.y + the
+    image's height) of a ``whole``-sized plane into the (band-sized) image."""
+    if _BAKE_SURFACE not in source or not source.startswith("#version"):
+        raise ShaderError([diag("E901", "the compute form has changed shape; gl_engine._banded needs "
+                                        "updating (use --engine numpy meanwhile)")])
+    version, rest = source.split("\n", 1)
+    return f"""{version}
+#define main matc_whole_image_main
+{rest}
+#undef main
+uniform ivec2 {_ORIGIN};      // the band's first pixel in the whole plane
+uniform ivec2 {_WHOLE};       // the whole plane's size
+void main()
+{{
+    ivec2 q = ivec2(gl_GlobalInvocationID.xy);
+    if (q.x >= imageSize({image}).x || q.y >= imageSize({image}).y)
+        return;
+    imageStore({image}, q, vec4({function}(matc_bake_surface(q + {_ORIGIN}, {_WHOLE})), 1.0));
+}}
+"""
+
+
+class _PointBands:
+    """A bake through the ``points`` form (supersampled bakes): the shader
+    emitted and compiled once, the evaluator's surface points band by band,
+    box-filtered as the numpy engine filters them."""
+
+    def __init__(self, material, settings, context):
+        self.settings, self.context = settings, context
+        self.shader = _PointsShader(material, settings.output, settings.side, context)
+        self.description = f"points form, {gl_context().info.get('GL_RENDERER', '?')}"
+
+    def __call__(self, rows):
+        import numpy as np
+        from .evaluate import plane_points
+
+        s = self.settings
+        pts = plane_points(s.width, s.height, context=self.context, samples=s.samples, rows=rows, side=s.side,
+                           dtype=np.float32)
+        vals = self.shader(pts)
+        n = rows[1] - rows[0]
+        if s.samples == 1:
+            return vals.reshape(n, s.width, 3)
+        with np.errstate(all="ignore"):
+            return vals.reshape(n, s.width, s.samples, 3).mean(axis=2, dtype=np.float32)
+
+    def close(self):
+        self.shader.close()
+
+
+def _start(material, settings, context):
+    why = _unusable(settings)
+    if why is not None:
+        raise MatcError([diag("E901", f"--engine gl: {why}; use --engine numpy"
+                              + (" (or --precision float32)" if settings.precision != "float32" else ""))])
+    cls = _ComputeBands if settings.samples == 1 else _PointBands
+    return cls(material, settings, context)
+
+
 def gl_bake_engine(material, settings, context, rows):
     """matc.bake's engine contract: the box-filtered colour of pixel rows
-    ``rows``, through the GLSL of the same material on the same points."""
-    import numpy as np
-    from .evaluate import plane_points
-
-    if settings.precision != "float32":
-        raise MatcError([diag("E901", "the gl engine computes in float32 (GLSL float); "
-                                      "use --precision float32 or --engine numpy")])
+    ``rows``, through the GLSL of the same material on the same points.  A
+    whole bake goes through ``gl_bake_engine.start`` instead (compiled once)."""
+    band = _start(material, settings, context)
     try:
-        gl_context()
-    except GlUnavailable as e:
-        raise MatcError([diag("E901", f"--engine gl: {e}")]) from None
-    pts = plane_points(settings.width, settings.height, context=context, samples=settings.samples,
-                       rows=rows, side=settings.side, dtype=np.float32)
-    vals = evaluate_gl(material, settings.output, settings.side, points=pts, context=context)
-    n = rows[1] - rows[0]
-    if settings.samples == 1:
-        return vals.reshape(n, settings.width, 3)
-    with np.errstate(all="ignore"):
-        return vals.reshape(n, settings.width, settings.samples, 3).mean(axis=2, dtype=np.float32)
+        return band(rows)
+    finally:
+        getattr(band, "close", lambda: None)()
+
+
+gl_bake_engine.start = _start
+gl_bake_engine.unusable = _unusable
+gl_bake_engine.band_points = GL_BAND_POINTS
+gl_bake_engine.thread_safe = False      # one GL context, current on one thread

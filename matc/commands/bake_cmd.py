@@ -6,6 +6,7 @@ import sys
 
 import click
 
+from .. import engines as _engines
 from ..display import display
 from ..limits import MAX_SAMPLES
 from .common import (INPUT_KINDS, build_context, color_option, environment_file, guard_outputs, input_kind,
@@ -62,7 +63,7 @@ class _Progress:
               help="float32: fast path; float64: the reference path.")
 @click.option("--format", "fmt", type=click.Choice(["half", "float"]), default="half", show_default=True,
               help="EXR pixel type.")
-@click.option("--engine", default="numpy", show_default=True, help="Evaluator: numpy (others when installed).")
+@click.option("--engine", default="auto", show_default=True, help=_engines.help_text())
 @click.option("--scene", type=click.Path(dir_okay=False), help="A scene file (JSON): see matc-bake(1).")
 @click.option("--layer", "layers", multiple=True, metavar="NAME=SOURCE",
               help="A geometry layer of the bake plane: SOURCE is u, v, x, y, z, position, normal, a number, "
