@@ -9,13 +9,16 @@ the ``matc compile`` path.
 """
 from __future__ import annotations
 
+import contextlib
 import os
+import sys
 import threading
 import time
 from dataclasses import dataclass
 from typing import Optional
 
 from .diagnostics import MatcError, diag
+from .display import display
 
 _CONTEXT = None
 _CONTEXT_ERROR: Optional[str] = None
@@ -34,14 +37,44 @@ def gl_context():
         return _CONTEXT
     if _CONTEXT_ERROR is not None:
         raise GlUnavailable(_CONTEXT_ERROR)
-    try:
-        import moderngl
-        ctx = moderngl.create_context(standalone=True, backend="egl", require=430)
-    except Exception as e:      # moderngl raises plain Exceptions for driver trouble
-        _CONTEXT_ERROR = f"no OpenGL 4.3 context through EGL: {e}"
+    with _quiet_stderr() as said:
+        try:
+            import moderngl
+            ctx = moderngl.create_context(standalone=True, backend="egl", require=430)
+        except Exception as e:      # moderngl raises plain Exceptions for driver trouble
+            ctx, error = None, e
+    if ctx is None:
+        extra = " ".join(said()[-1:])
+        _CONTEXT_ERROR = f"no OpenGL 4.3 context through EGL: {error}" + (f" ({extra})" if extra else "")
         raise GlUnavailable(_CONTEXT_ERROR) from None
     _CONTEXT, _CONTEXT_THREAD = ctx, threading.get_ident()
     return ctx
+
+
+@contextlib.contextmanager
+def _quiet_stderr():
+    """File descriptor 2 into a temporary file while the driver loads: EGL and
+    Mesa write their warnings ("libEGL warning: ...") straight to it, and
+    looking for a driver must print nothing.  Yields a function giving the
+    lines they wrote (for the reason when no context comes of it)."""
+    import tempfile
+    lines: list[str] = []
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):       # no descriptor 2 at all: nothing to keep quiet
+        yield lambda: lines
+        return
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield lambda: lines
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            text = sink.read(4096).decode("utf-8", "replace")
+            lines.extend(display(line.strip()) for line in text.splitlines() if line.strip())
 
 
 def gl_available() -> tuple[bool, str]:
@@ -349,8 +382,9 @@ class _ComputeBands:
         if img is None:
             img = self.images[n] = gl_context().texture((self.width, n), 4, dtype="f4")
         img.bind_to_image(0, read=False, write=True)
-        self.shader[_ORIGIN].value = (0, y0)
-        self.shader[_WHOLE].value = (self.width, self.height)
+        for name, value in ((_ORIGIN, (0, y0)), (_WHOLE, (self.width, self.height))):
+            if name in self.shader:         # a material that ignores the surface needs neither
+                self.shader[name].value = value
         lx, ly = self.local
         self.shader.run((self.width + lx - 1) // lx, (n + ly - 1) // ly)
         rgba = np.empty((n, self.width, 4), dtype=np.float32)

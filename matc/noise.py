@@ -130,9 +130,13 @@ def _prepare(x, y, z, dtype):
     fmod would return it unchanged, so this is only a shortcut."""
     x, y, z = (np.asarray(c, dtype=dtype) for c in (x, y, z))
     x, y, z = np.broadcast_arrays(x, y, z)
+    return _wrapped((x, y, z), dtype)
+
+
+def _wrapped(coords, dtype):
     zero = dtype.type(0)
     out, finite = [], None
-    for c in (x, y, z):
+    for c in coords:
         if c.size == 0 or np.abs(c).max() < PERIOD:    # NaN fails the test: slow path
             out.append(c)
             continue
@@ -146,35 +150,127 @@ def _finish(value, finite, dtype):
     return value if finite is None else np.where(finite, value, dtype.type(np.nan))
 
 
+# Perlin noise, fast: the same operations on the same values in the same order
+# as the textbook form (see _perlin_reference in tests/test_engine_auto.py), so
+# bit for bit the same results, with fewer gathers and temporaries.  The hash
+# of corner (i+di, j+dj, k+dk) is P[P[P[i+di]+j+dj]+k+dk]; with P2 (the table
+# twice) and P2 shifted by one, no index needs a mask or an addition of 1.  A
+# constant z (noise over a plane: the bake's uv mapping) makes the last two
+# look-ups and the z term a function of the row hash alone: 512-entry tables,
+# built per call, replace two of the three gathers a corner would cost.
+_PERM2_NEXT = np.concatenate([_PERM2[1:], _PERM2[:1]])     # [n] == _PERM2[n + 1]
+
+
+def _fraction(c):
+    """_lattice, in place on its own floor where it can."""
+    f = np.floor(c)
+    if np.ndim(f) == 0:
+        return f.astype(np.intp) & (PERIOD - 1), c - f
+    i = f.astype(np.intp)
+    i &= PERIOD - 1
+    np.subtract(c, f, out=f)
+    return i, f
+
+
+def _fade_fast(t):
+    """_fade, t * t * t * (t * (t * 6 - 15) + 10), with two temporaries."""
+    dt = t.dtype.type
+    if np.ndim(t) == 0:
+        return _fade(t)
+    a = t * t
+    a *= t
+    b = t * dt(6)
+    b -= dt(15)
+    b *= t
+    b += dt(10)
+    a *= b
+    return a
+
+
+def _lerp_into(t, a, b):
+    """_lerp, a + t * (b - a), computed in b's storage."""
+    if np.ndim(b) == 0:
+        return _lerp(t, a, b)
+    np.subtract(b, a, out=b)
+    b *= t
+    b += a
+    return b
+
+
+def _plane_tables(zi, zf, dtype):
+    """For a constant z: per row hash n (P[xi] + yi, plus dj) and dk, the corner's
+    x and y gradients and its z term gz * (zf - dk), as 512-entry tables."""
+    gx, gy, gz = _grad_tables(dtype)
+    n = np.arange(2 * PERIOD - 1)
+    out = {}
+    for dj in (0, 1):
+        for dk in (0, 1):
+            h = _PERM2[_PERM2[n + dj] + zi + dk]
+            out[dj, dk] = (gx[h], gy[h], gz[h] * (zf - dtype.type(dk)))
+    return out
+
+
 def perlin(x, y, z, dtype=np.float64) -> np.ndarray:
     """Improved Perlin noise in [-1, 1] (NaN where a coordinate is not finite)."""
     dtype = np.dtype(dtype)
     with np.errstate(all="ignore"):
-        x, y, z, finite = _prepare(x, y, z, dtype)
-        (xi, xf), (yi, yf), (zi, zf) = _lattice(x), _lattice(y), _lattice(z)
-        u, v, w = _fade(xf), _fade(yf), _fade(zf)
-        gx, gy, gz = _grad_tables(dtype)
+        x, y, z = (np.asarray(c, dtype=dtype) for c in (x, y, z))
+        shape = np.broadcast_shapes(x.shape, y.shape, z.shape)
+        x, y = np.broadcast_to(x, shape), np.broadcast_to(y, shape)
+        if z.ndim:
+            z = np.broadcast_to(z, shape)
+        x, y, z, finite = _wrapped((x, y, z), dtype)
+        (xi, xf), (yi, yf), (zi, zf) = _fraction(x), _fraction(y), _fraction(z)
+        u, v, w = _fade_fast(xf), _fade_fast(yf), _fade_fast(zf)
         one = dtype.type(1)
-        P = _PERM2
-        # Perlin's hashing: corner (i+di, j+dj, k+dk) gets P[P[P[i+di]+j+dj]+k+dk],
-        # which is hash3 of that corner (P2 makes the & 255 masks unnecessary).
-        a = P[xi] + yi
-        b = P[xi + 1] + yi
-        rows = {(0, 0): P[a] + zi, (0, 1): P[a + 1] + zi, (1, 0): P[b] + zi, (1, 1): P[b + 1] + zi}
-        xs = (xf, xf - dtype.type(1))
-        ys = (yf, yf - dtype.type(1))
-        zs = (zf, zf - dtype.type(1))
+        P, P_next = _PERM2, _PERM2_NEXT
+        a = P[xi]
+        a += yi
+        b = P_next[xi]
+        b += yi
+        xs = (xf, xf - one)
+        ys = (yf, yf - one)
+        if np.ndim(zf) == 0:
+            tables, row = _plane_tables(int(zi), zf, dtype), (a, b)
 
-        def corner(di, dj, dk):
-            h = P[rows[(di, dj)] + dk]
-            return gx[h] * xs[di] + gy[h] * ys[dj] + gz[h] * zs[dk]
+            def corner(di, dj, dk):
+                gx, gy, gz_term = tables[dj, dk]
+                r = row[di]
+                t = gx[r]
+                t *= xs[di]
+                s = gy[r]
+                s *= ys[dj]
+                t += s
+                t += gz_term[r]
+                return t
+        else:
+            grads = _grad_tables(dtype)
+            g_at = (tuple(g[P] for g in grads), tuple(g[P_next] for g in grads))   # [dk][axis][n]
+            rows = {(0, 0): P[a], (0, 1): P_next[a], (1, 0): P[b], (1, 1): P_next[b]}
+            for r in rows.values():
+                r += zi
+            zs = (zf, zf - one)
 
-        x0 = _lerp(u, corner(0, 0, 0), corner(1, 0, 0))
-        x1 = _lerp(u, corner(0, 1, 0), corner(1, 1, 0))
-        x2 = _lerp(u, corner(0, 0, 1), corner(1, 0, 1))
-        x3 = _lerp(u, corner(0, 1, 1), corner(1, 1, 1))
-        n = _lerp(w, _lerp(v, x0, x1), _lerp(v, x2, x3))
-        return _finish(np.clip(n, -one, one), finite, dtype)
+            def corner(di, dj, dk):
+                r = rows[di, dj]
+                gx, gy, gz = g_at[dk]
+                t = gx[r]
+                t *= xs[di]
+                s = gy[r]
+                s *= ys[dj]
+                t += s
+                s = gz[r]
+                s *= zs[dk]
+                t += s
+                return t
+
+        x0 = _lerp_into(u, corner(0, 0, 0), corner(1, 0, 0))
+        x1 = _lerp_into(u, corner(0, 1, 0), corner(1, 1, 0))
+        x2 = _lerp_into(u, corner(0, 0, 1), corner(1, 0, 1))
+        x3 = _lerp_into(u, corner(0, 1, 1), corner(1, 1, 1))
+        n = _lerp_into(w, _lerp_into(v, x0, x1), _lerp_into(v, x2, x3))
+        n = np.clip(n, -one, one, out=n if n.ndim else None)
+        return _finish(n, finite, dtype)
 
 
 def point(x, y, z, dtype=np.float64) -> np.ndarray:
