@@ -1,0 +1,279 @@
+"""The default bake engine: ``--engine auto`` takes GL where it can (the
+compute form, band by band), numpy otherwise, with the same pixels; the
+engines installed are listed; the faster numpy Perlin is bit for bit the
+textbook one; the EXR writer thread reports its errors and leaves no file."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+from click.testing import CliRunner
+
+from matc import bake, engines, noise
+from matc.bake import BakeSettings, bake_array, bake_to_file, resolve_engine
+from matc.cli import cli
+from matc.compiler import compile_paths
+from matc.diagnostics import MatcError
+
+ROOT = Path(__file__).resolve().parent.parent
+STDLIB = sorted((ROOT / "stdlib_materials").glob("*.mat"))
+MARBLE = ROOT / "stdlib_materials" / "marble.mat"
+
+
+def material(path=MARBLE):
+    (m,) = compile_paths([str(path)]).program.materials
+    return m
+
+
+def gl_or_skip():
+    from matc.gl_engine import gl_refusal
+    why = gl_refusal()
+    if why is not None:
+        pytest.skip(why)
+
+
+def bits(a):
+    return np.ascontiguousarray(a, dtype=np.float32).view(np.uint32)
+
+
+def read(path):
+    inp = oiio.ImageInput.open(str(path))
+    spec = inp.spec()
+    px = np.asarray(inp.read_image(0, 0, 0, spec.nchannels, "float")).reshape(spec.height, spec.width, -1)
+    inp.close()
+    return spec, px
+
+
+# --------------------------------------------------------------------------- choosing
+
+
+def test_auto_takes_gl_where_there_is_a_driver():
+    gl_or_skip()
+    assert resolve_engine(BakeSettings(engine="auto")) == ("gl", [])
+    assert resolve_engine(BakeSettings(engine="numpy"))[0] == "numpy"
+
+
+def test_auto_takes_numpy_when_gl_is_turned_off(monkeypatch):
+    monkeypatch.setenv("MATC_GL", "0")
+    name, passed = resolve_engine(BakeSettings(engine="auto"))
+    assert name == "numpy" and passed and passed[0].startswith("gl: turned off")
+    with pytest.raises(MatcError) as e:             # asked for by name, it says why not
+        bake_array(material(), BakeSettings(width=4, height=4, engine="gl"))
+    assert e.value.diagnostics[0].code == "E901" and "MATC_GL" in e.value.diagnostics[0].message
+
+
+def test_auto_bakes_float64_with_numpy():
+    name, passed = resolve_engine(BakeSettings(engine="auto", precision="float64"))
+    assert name == "numpy"
+    assert any("float32" in p for p in passed) or "gl" not in engines.installed()
+
+
+def test_auto_never_uses_a_context_of_another_thread():
+    gl_or_skip()
+    got = []
+    t = threading.Thread(target=lambda: got.append(resolve_engine(BakeSettings(engine="auto"))))
+    t.start()
+    t.join()
+    assert got[0][0] == "numpy" and "another thread" in got[0][1][0]
+
+
+@pytest.mark.parametrize("samples", [1, 4])
+@pytest.mark.parametrize("output", ["color", "displacement"])
+def test_gl_and_numpy_bake_the_same_bits_in_any_bands(samples, output):
+    gl_or_skip()
+    m = material()
+    s = BakeSettings(width=53, height=37, samples=samples, output=output)
+    want = bake_array(m, s)
+    for band_points in (None, 53 * samples * 5, 1):      # the engine's own, 5 rows, 1 row
+        got = bake_array(m, BakeSettings(**{**s.to_json(), "engine": "auto"}), band_points=band_points)
+        assert np.array_equal(bits(got), bits(want)), (samples, output, band_points)
+
+
+def test_gl_compute_bands_match_one_dispatch_over_the_whole_plane():
+    gl_or_skip()
+    from matc.gl_engine import bake_image_gl
+    m = material()
+    whole = bake_image_gl(m, width=70, height=45)
+    banded = bake_array(m, BakeSettings(width=70, height=45, engine="gl"), band_points=70 * 4)
+    assert np.array_equal(bits(whole), bits(banded))
+
+
+def test_stdlib_bakes_with_auto_as_with_numpy():
+    gl_or_skip()
+    for path in STDLIB:
+        prog = compile_paths([str(path)]).program
+        if prog is None or len(prog.materials) != 1:
+            continue
+        (m,) = prog.materials
+        s = BakeSettings(width=24, height=16)
+        try:
+            want = bake_array(m, s)
+        except MatcError:
+            continue        # reads what the default context lacks (a bitmap)
+        got = bake_array(m, BakeSettings(**{**s.to_json(), "engine": "auto"}))
+        assert np.array_equal(bits(got), bits(want)), path.name
+
+
+# --------------------------------------------------------------------------- files
+
+
+def test_the_file_names_the_engine_that_baked_it(tmp_path, monkeypatch):
+    m = material()
+    out = tmp_path / "m.exr"
+    r = bake_to_file(m, BakeSettings(width=16, height=8, engine="auto", format="float"), str(out))
+    spec, px = read(out)
+    assert json.loads(spec.get_string_attribute("matc:settings"))["engine"] == "auto"
+    assert spec.get_string_attribute("matc:engine").split(" ")[0] == r.engine
+    monkeypatch.setenv("MATC_GL", "off")
+    r2 = bake_to_file(m, BakeSettings(width=16, height=8, engine="auto", format="float"), str(out))
+    spec2, px2 = read(out)
+    assert r2.engine == "numpy" and spec2.get_string_attribute("matc:engine") == "numpy"
+    assert np.array_equal(bits(px), bits(px2))
+
+
+def test_a_failing_write_on_the_writer_thread_is_reported_and_leaves_no_file(tmp_path, monkeypatch):
+    calls = []
+    real = bake._Writer.write
+
+    def failing(self, y0, y1, px):
+        calls.append(y0)
+        if len(calls) == 3:
+            raise MatcError([bake.diag("E900", "disk full")])
+        real(self, y0, y1, px)
+
+    monkeypatch.setattr(bake._Writer, "write", failing)
+    out = tmp_path / "m.exr"
+    with pytest.raises(MatcError) as e:
+        bake_to_file(material(), BakeSettings(width=16, height=16), str(out), band_points=16)
+    assert e.value.diagnostics[0].message == "disk full"
+    assert os.listdir(tmp_path) == []
+    assert not any(t.name == "matc-write" for t in threading.enumerate())
+
+
+# --------------------------------------------------------------------------- the command
+
+
+def run(*args, env=None):
+    return CliRunner().invoke(cli, list(args), catch_exceptions=False, env=env)
+
+
+def test_help_and_the_unknown_engine_error_list_the_installed_engines(tmp_path):
+    installed = engines.installed()
+    assert installed[:2] == ["auto", "numpy"]
+    assert ("gl" in installed) == (__import__("importlib").util.find_spec("moderngl") is not None)
+    r = run("bake", "--help")
+    assert r.exit_code == 0
+    assert f"Installed here: {', '.join(installed)}." in " ".join(r.output.split())
+    assert "[default: auto]" in r.output
+    r = run("bake", str(MARBLE), "-o", str(tmp_path / "o.exr"), "--engine", "nosuch", "--size", "4")
+    assert r.exit_code == 2
+    assert f"this matc has: {', '.join(installed)}" in r.output
+    assert not (tmp_path / "o.exr").exists()
+
+
+def test_cli_default_is_auto_and_gl_float64_is_a_usage_error(tmp_path):
+    out = tmp_path / "o.exr"
+    r = run("bake", str(MARBLE), "-o", str(out), "--size", "8", "--precision", "float64")
+    assert r.exit_code == 0, r.output
+    assert read(out)[0].get_string_attribute("matc:engine") == "numpy"
+    gl_or_skip()
+    r = run("bake", str(MARBLE), "-o", str(out), "--size", "8")
+    assert r.exit_code == 0 and r.output == ""
+    assert read(out)[0].get_string_attribute("matc:engine").startswith("gl (compute form")
+    r = run("bake", str(MARBLE), "-o", str(out), "--size", "8", "--engine", "gl", "--precision", "float64")
+    assert r.exit_code == 2 and "float32" in r.output
+
+
+def test_looking_for_gl_prints_nothing_when_the_driver_fails(tmp_path):
+    """A Mesa that cannot load its driver writes "libEGL warning" lines to fd 2;
+    the bake still succeeds with numpy and prints nothing."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "GALLIUM_DRIVER": "nosuch", "LD_LIBRARY_PATH": "/nonexistent",
+           "__EGL_VENDOR_LIBRARY_FILENAMES": str(tmp_path / "none.json"), "MESA_LOADER_DRIVER_OVERRIDE": "nosuch"}
+    out = tmp_path / "o.exr"
+    r = subprocess.run([sys.executable, "-m", "matc", "bake", str(MARBLE), "-o", str(out), "--size", "8"],
+                       capture_output=True, text=True, env=env, timeout=120)
+    assert r.returncode == 0 and r.stdout == "" and r.stderr == "", r.stderr
+    assert read(out)[0].get_string_attribute("matc:engine") == "numpy"
+
+
+# --------------------------------------------------------------------------- the faster numpy Perlin
+
+
+def _perlin_reference(x, y, z, dtype=np.float64):
+    """Perlin noise as matc 0.1 wrote it (the textbook form): the fast one must
+    give these bits."""
+    P, _lattice, _fade, _lerp = noise._PERM2, noise._lattice, noise._fade, noise._lerp
+    dtype = np.dtype(dtype)
+    with np.errstate(all="ignore"):
+        x, y, z, finite = noise._prepare(x, y, z, dtype)
+        (xi, xf), (yi, yf), (zi, zf) = _lattice(x), _lattice(y), _lattice(z)
+        u, v, w = _fade(xf), _fade(yf), _fade(zf)
+        gx, gy, gz = noise._grad_tables(dtype)
+        one = dtype.type(1)
+        a = P[xi] + yi
+        b = P[xi + 1] + yi
+        rows = {(0, 0): P[a] + zi, (0, 1): P[a + 1] + zi, (1, 0): P[b] + zi, (1, 1): P[b + 1] + zi}
+        xs, ys, zs = (xf, xf - one), (yf, yf - one), (zf, zf - one)
+
+        def corner(di, dj, dk):
+            h = P[rows[(di, dj)] + dk]
+            return gx[h] * xs[di] + gy[h] * ys[dj] + gz[h] * zs[dk]
+
+        x0 = _lerp(u, corner(0, 0, 0), corner(1, 0, 0))
+        x1 = _lerp(u, corner(0, 1, 0), corner(1, 1, 0))
+        x2 = _lerp(u, corner(0, 0, 1), corner(1, 0, 1))
+        x3 = _lerp(u, corner(0, 1, 1), corner(1, 1, 1))
+        n = _lerp(w, _lerp(v, x0, x1), _lerp(v, x2, x3))
+        return noise._finish(np.clip(n, -one, one), finite, dtype)
+
+
+def same_bits(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64], ids=["float32", "float64"])
+def test_fast_perlin_is_bit_for_bit_the_textbook_one(dtype):
+    rng = np.random.default_rng(9)
+    n = 4096
+    special = np.array([np.nan, np.inf, -np.inf, 1e30, -1e30, 255.99, 256, -256, 0, -0.0, 1e-45,
+                        3e38, -3e38, 0.5, -0.5, 7, -7], dtype=dtype)
+    for z in (dtype(0), dtype(-0.0), dtype(3.25), dtype(-7.5), dtype(1e9), dtype(np.nan), dtype(np.inf),
+              (rng.random(n) * 4 - 2).astype(dtype), special[rng.integers(0, len(special), n)]):
+        for x in ((rng.random(n) * 40 - 20).astype(dtype), dtype(1.5)):
+            y = (rng.random(n) * 40 - 20).astype(dtype)
+            y[:len(special)] = special
+            if np.ndim(x):
+                x[100:100 + len(special)] = special
+                x[200:300] = np.round(x[200:300])
+            assert same_bits(noise.perlin(x, y, z, dtype), _perlin_reference(x, y, z, dtype))
+    for args in ((0.3, 0.7, 0.1), (np.nan, 1.0, 2.0), (-0.0, 0.0, 256.0)):
+        assert same_bits(noise.perlin(*args, dtype=dtype), _perlin_reference(*args, dtype=dtype))
+
+
+def test_stdlib_bakes_are_bit_for_bit_those_of_the_textbook_perlin(monkeypatch):
+    paths = [p for p in STDLIB if "noise(" in p.read_text() or p.stem in ("marble", "wood")]
+    fast = {}
+    for path in paths:
+        prog = compile_paths([str(path)]).program
+        if prog is None or len(prog.materials) != 1:
+            continue
+        for precision in ("float32", "float64"):
+            try:
+                fast[path, precision] = bake_array(prog.materials[0], BakeSettings(width=40, height=24,
+                                                                                   precision=precision))
+            except MatcError:
+                pass
+    assert fast
+    monkeypatch.setattr(noise, "perlin", _perlin_reference)
+    for (path, precision), got in fast.items():
+        (m,) = compile_paths([str(path)]).program.materials
+        want = bake_array(m, BakeSettings(width=40, height=24, precision=precision))
+        assert same_bits(got, want), (path.name, precision)
