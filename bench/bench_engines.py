@@ -1,0 +1,129 @@
+"""The bake engines against each other and against the bare GL dispatch, in
+one run on one machine (numbers only; nothing here is a test).
+
+    python bench/bench_engines.py [--size 2048] [--repeat 3] [--material stdlib_materials/marble.mat]
+
+Prints, best of --repeat runs each, the runs of different kinds interleaved
+so that load from other processes falls on all of them alike:
+
+* bare GL: the compute form's dispatch over the whole plane plus its
+  read-back (gl_engine.bake_image_gl's run time; shader compiled before);
+* gl engine: bake.bake_array with engine gl (compute form, band by band);
+* numpy: bake.bake_array with the numpy evaluator (its worker threads);
+* matc bake: the whole command with its default engine (auto), a half EXR,
+  in a fresh interpreter (python start, imports, compile, GLSL, shader
+  compile, bake, write) and in-process (cli main, the interpreter warm);
+* the same two bakes (bake_to_file, auto and numpy) at twice the side, to
+  show how the time scales with the pixels (4x);
+* the EXR write alone (the bake's pixels, half, zip).
+
+And the ratios the issue sets targets for: matc bake / bare GL (<= 1.5),
+numpy / gl (<= 1.5), and time(2 x side) / time(side) / 4 (1 is linear).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--size", type=int, default=2048)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--material", default=str(ROOT / "stdlib_materials" / "marble.mat"))
+    args = ap.parse_args()
+
+    import numpy as np
+    from matc.bake import BakeSettings, _Writer, bake_array, bake_to_file
+    from matc.cli import main as cli_main
+    from matc.compiler import compile_paths
+    from matc.context import BakeContext
+    from matc.gl_engine import Timings, bake_image_gl, gl_refusal, gl_context
+
+    why = gl_refusal()
+    if why is not None:
+        print(f"bench_engines: no GL here ({why}); only numpy would run")
+        return 2
+    (m,) = compile_paths([args.material]).program.materials
+    n, ctx = args.size, BakeContext()
+    print(f"material {Path(args.material).name}, {n}x{n}, float32, 1 sample; {os.cpu_count()} CPUs, "
+          f"load average {os.getloadavg()[0]:.2f} at the start")
+    print(f"driver: {gl_context().info['GL_RENDERER']}")
+    s = BakeSettings(width=n, height=n)
+    bake_image_gl(m, width=64, height=64, context=ctx)                       # compile, warm
+    bake_array(m, BakeSettings(width=64, height=64, engine="gl"), ctx)
+    bake_array(m, BakeSettings(width=64, height=64), ctx)
+
+    times: dict[str, list[float]] = {}
+
+    def timed(label, fn):
+        t = time.perf_counter()
+        out = fn()
+        times.setdefault(label, []).append(time.perf_counter() - t)
+        return out
+
+    def bare():
+        tm = Timings()
+        img = bake_image_gl(m, width=n, height=n, context=ctx, timings=tm)
+        times.setdefault("bare GL dispatch + read-back", []).append(tm.run_s)
+        return img
+
+    with tempfile.TemporaryDirectory() as d:
+        out = os.path.join(d, "m.exr")
+        cmd = ["bake", args.material, "--size", str(n), "-q", "-o", out]
+        for _ in range(args.repeat):
+            ref = bare()
+            gl = timed("gl engine (compute, bands)", lambda: bake_array(m, s.__class__(**{**s.to_json(),
+                                                                                          "engine": "gl"}), ctx))
+            num = timed("numpy evaluator", lambda: bake_array(m, s, ctx))
+            timed("matc bake, fresh python", lambda: subprocess.run([sys.executable, "-m", "matc", *cmd],
+                                                                    check=True, cwd=str(ROOT)))
+            timed("matc bake, in-process", lambda: _quietly(cli_main, cmd))
+            for side in (n, 2 * n):
+                for eng in ("auto", "numpy"):
+                    timed(f"bake_to_file {eng} {side}", lambda: bake_to_file(
+                        m, BakeSettings(width=side, height=side, engine=eng), out, ctx))
+
+            def write_only():
+                w = _Writer(out, out, "exr", s, n, n, {})
+                w.write(0, n, num)
+                w.close()
+            timed("EXR write alone (half, zip)", write_only)
+    best = {k: min(v) for k, v in times.items()}
+    for k, v in best.items():
+        print(f"{k:34s} {v:8.3f} s   (runs: {', '.join(f'{x:.3f}' for x in times[k])})")
+    with np.errstate(all="ignore"):
+        same = np.array_equal(ref.view(np.uint32), gl.view(np.uint32)) and \
+            np.array_equal(ref.view(np.uint32), num.view(np.uint32))
+    bare_s = best["bare GL dispatch + read-back"]
+    print(f"pixels of bare GL, gl engine and numpy bit for bit equal: {same}")
+    print(f"ratio matc bake (fresh python) / bare GL   {best['matc bake, fresh python'] / bare_s:6.2f}   (target <= 1.5)")
+    print(f"ratio matc bake (in-process) / bare GL     {best['matc bake, in-process'] / bare_s:6.2f}")
+    print(f"ratio numpy / gl engine                    "
+          f"{best['numpy evaluator'] / best['gl engine (compute, bands)']:6.2f}   (target <= 1.5)")
+    print(f"ratio numpy / bare GL                      {best['numpy evaluator'] / bare_s:6.2f}")
+    for eng in ("auto", "numpy"):
+        r = best[f"bake_to_file {eng} {2 * n}"] / best[f"bake_to_file {eng} {n}"] / 4
+        print(f"scaling {eng:5s} {2 * n}^2 / {n}^2 / 4            {r:6.2f}   (1 is linear)")
+    print(f"load average {os.getloadavg()[0]:.2f} at the end")
+    return 0
+
+
+def _quietly(fn, argv):
+    try:
+        fn(argv)
+    except SystemExit as e:
+        if e.code not in (0, None):
+            raise
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
