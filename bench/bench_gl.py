@@ -9,8 +9,8 @@ Prints, for the same material, context and pixels:
 * numpy: ``bake.bake_array`` with the numpy engine (float32, 1 sample);
 * gl compute: the compute form as shipped, one dispatch into an rgba32f image
   (``gl_engine.bake_image_gl``), shader compile excluded, read-back included;
-* gl engine: ``matc bake --engine gl`` (points form over the evaluator's
-  surface points, band by band), compile excluded;
+* gl engine: ``matc bake --engine gl`` (the compute form, band by band),
+  compile excluded;
 * the driver's compile time for the compute shader (first compile, no cache),
   and matc's GLSL emission time;
 * the ratio numpy / gl compute, and the largest difference between them.
@@ -85,7 +85,7 @@ def main() -> int:
         d_eng = float(np.nanmax(np.abs(eng - ref) / np.maximum(1.0, np.abs(ref))))
     print(f"numpy evaluator      {numpy_s:8.3f} s")
     print(f"gl compute (image)   {gl_s:8.3f} s   ratio numpy/gl {numpy_s / gl_s:6.2f}   max rel diff {d_img:.2e}")
-    print(f"gl engine (points)   {engine_s:8.3f} s   ratio numpy/gl {numpy_s / engine_s:6.2f}   max rel diff {d_eng:.2e}")
+    print(f"gl engine (bands)    {engine_s:8.3f} s   ratio numpy/gl {numpy_s / engine_s:6.2f}   max rel diff {d_eng:.2e}")
     print(f"shader compile       {compile_s * 1000:8.1f} ms  (driver, compute form, {len(src)} bytes of GLSL)")
     print(f"GLSL emission        {emit_s * 1000:8.1f} ms  (matc)")
     return 0

@@ -23,6 +23,7 @@ from .display import display
 _CONTEXT = None
 _CONTEXT_ERROR: Optional[str] = None
 _CONTEXT_THREAD: Optional[int] = None      # EGL makes the context current on the thread that made it
+_CONTEXT_PID: Optional[int] = None         # and it is of no use in a forked child
 
 
 class GlUnavailable(RuntimeError):
@@ -32,8 +33,12 @@ class GlUnavailable(RuntimeError):
 def gl_context():
     """A shared standalone moderngl context (EGL, GL 4.3 or later), created on
     first use.  Raises GlUnavailable with the reason when there is none."""
-    global _CONTEXT, _CONTEXT_ERROR, _CONTEXT_THREAD
+    global _CONTEXT, _CONTEXT_ERROR, _CONTEXT_THREAD, _CONTEXT_PID
     if _CONTEXT is not None:
+        if _CONTEXT_PID != os.getpid():
+            # A forked child inherits the context but not the driver's threads:
+            # a dispatch there would wait for ever.
+            raise GlUnavailable("the GL context was made before this process forked")
         return _CONTEXT
     if _CONTEXT_ERROR is not None:
         raise GlUnavailable(_CONTEXT_ERROR)
@@ -47,7 +52,7 @@ def gl_context():
         extra = " ".join(said()[-1:])
         _CONTEXT_ERROR = f"no OpenGL 4.3 context through EGL: {error}" + (f" ({extra})" if extra else "")
         raise GlUnavailable(_CONTEXT_ERROR) from None
-    _CONTEXT, _CONTEXT_THREAD = ctx, threading.get_ident()
+    _CONTEXT, _CONTEXT_THREAD, _CONTEXT_PID = ctx, threading.get_ident(), os.getpid()
     return ctx
 
 
@@ -336,7 +341,7 @@ GL_BAND_POINTS = 1 << 18
 def gl_refusal() -> Optional[str]:
     """Why matc cannot use GL here (None: it can).  Cheap after the first call,
     never raises and never prints: $MATC_GL=0, moderngl missing, no EGL, no
-    GL 4.3 context, or a context made on another thread."""
+    GL 4.3 context, a context made on another thread or before a fork."""
     if os.environ.get(GL_SWITCH, "").strip().lower() in ("0", "off", "no", "false"):
         return f"turned off by ${GL_SWITCH}"
     if _CONTEXT_THREAD is not None and _CONTEXT_THREAD != threading.get_ident():

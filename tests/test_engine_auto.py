@@ -277,3 +277,20 @@ def test_stdlib_bakes_are_bit_for_bit_those_of_the_textbook_perlin(monkeypatch):
         (m,) = compile_paths([str(path)]).program.materials
         want = bake_array(m, BakeSettings(width=40, height=24, precision=precision))
         assert same_bits(got, want), (path.name, precision)
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="no fork here")
+def test_a_forked_child_does_not_use_the_parents_context(tmp_path):
+    """llvmpipe's threads do not survive fork: a child that dispatched on the
+    inherited context would wait for ever (the fuzzer's workers are forked)."""
+    gl_or_skip()
+    import multiprocessing
+    out = tmp_path / "o.png"        # (OpenEXR's own thread pool would not survive the fork either)
+    p = multiprocessing.get_context("fork").Process(
+        target=lambda: bake_to_file(material(), BakeSettings(width=8, height=8, engine="auto"), str(out)))
+    p.start()
+    p.join(120)
+    if p.is_alive():
+        p.kill()
+    assert p.exitcode == 0
+    assert read(out)[0].get_string_attribute("matc:engine") == "numpy"
