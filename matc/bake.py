@@ -30,8 +30,7 @@ channel Y holding ``(R + G + B) / 3`` (the published text's distance,
 computed as ((R + G) + B) / 3 in the bake's precision).  EXR files are half or
 float, zip-compressed (lossless), with metadata ``matc:source_sha256``,
 ``matc:material``, ``matc:version``, ``matc:settings`` (JSON, the engine as
-asked) and ``matc:engine`` (the engine that baked it).  Scanlines are written
-on a thread of their own while the next bands are evaluated.  PNG files
+asked) and ``matc:engine`` (the engine that baked it).  PNG files
 are 8-bit: colour through the sRGB transfer function, displacement linear,
 both clipped to [0, 1], NaN written as 0.
 """
@@ -42,8 +41,6 @@ import functools
 import json
 import math
 import os
-import queue
-import threading
 import time
 from dataclasses import dataclass
 from typing import Callable, Iterator, Optional
@@ -407,50 +404,6 @@ class _Writer:
             raise write_error(self.path, f"cannot finish the image: {self.out.geterror().strip()}")
 
 
-class _Background:
-    """Writes bands on a thread of its own while the next ones are evaluated
-    (OpenImageIO releases the GIL while it compresses), at most ``depth``
-    bands waiting; the first error is raised in the caller's thread."""
-
-    def __init__(self, write: Callable, depth: int = 2):
-        self.write = write
-        self.todo: queue.Queue = queue.Queue(maxsize=depth)
-        self.error: Optional[BaseException] = None
-        self.thread = threading.Thread(target=self._loop, name="matc-write", daemon=True)
-        self.thread.start()
-
-    def _loop(self):
-        while (item := self.todo.get()) is not None:
-            if self.error is None:
-                try:
-                    self.write(*item)
-                except BaseException as e:      # handed to the caller's thread
-                    self.error = e
-
-    def put(self, *item):
-        self._raise()
-        self.todo.put(item)
-
-    def finish(self):
-        self.todo.put(None)
-        self.thread.join()
-        self._raise()
-
-    def abandon(self):
-        """Stop after the band being written; what waits is dropped."""
-        try:
-            while True:
-                self.todo.get_nowait()
-        except queue.Empty:
-            pass
-        self.todo.put(None)
-        self.thread.join()
-
-    def _raise(self):
-        if self.error is not None:
-            raise self.error
-
-
 def bake_to_file(material: Material, settings: BakeSettings, path: str, context: Optional[BakeContext] = None,
                  *, source_sha256: Optional[str] = None, progress: Optional[Callable[[int, int], None]] = None,
                  band_points: Optional[int] = None) -> BakeResult:
@@ -469,16 +422,15 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
     try:
         with atomic_path(path) as tmp:
             w = _Writer(tmp, path, kind, settings, settings.width, settings.height, meta)
-            out = _Background(w.write)
             try:
+                # Written here, on the calling thread, while the numpy engine's workers
+                # evaluate the next bands.
                 for y0, y1, px in bake_bands(material, settings, context, band_points=band_points, started=eng):
                     const.add(px)
-                    out.put(y0, y1, px)
+                    w.write(y0, y1, px)
                     if progress is not None:
                         progress(y1, settings.height)
-                out.finish()
             except BaseException:
-                out.abandon()
                 w.out.close()       # the file is discarded; its own errors do not matter
                 raise
             w.close()

@@ -1,7 +1,7 @@
 """The default bake engine: ``--engine auto`` takes GL where it can (the
 compute form, band by band), numpy otherwise, with the same pixels; the
 engines installed are listed; the faster numpy Perlin is bit for bit the
-textbook one; the EXR writer thread reports its errors and leaves no file."""
+textbook one; a GL context is never used on another thread or after a fork."""
 from __future__ import annotations
 
 import json
@@ -138,7 +138,7 @@ def test_the_file_names_the_engine_that_baked_it(tmp_path, monkeypatch):
     assert np.array_equal(bits(px), bits(px2))
 
 
-def test_a_failing_write_on_the_writer_thread_is_reported_and_leaves_no_file(tmp_path, monkeypatch):
+def test_a_failing_write_is_reported_and_leaves_no_file(tmp_path, monkeypatch):
     calls = []
     real = bake._Writer.write
 
@@ -154,7 +154,6 @@ def test_a_failing_write_on_the_writer_thread_is_reported_and_leaves_no_file(tmp
         bake_to_file(material(), BakeSettings(width=16, height=16), str(out), band_points=16)
     assert e.value.diagnostics[0].message == "disk full"
     assert os.listdir(tmp_path) == []
-    assert not any(t.name == "matc-write" for t in threading.enumerate())
 
 
 # --------------------------------------------------------------------------- the command
@@ -285,7 +284,7 @@ def test_a_forked_child_does_not_use_the_parents_context(tmp_path):
     inherited context would wait for ever (the fuzzer's workers are forked)."""
     gl_or_skip()
     import multiprocessing
-    out = tmp_path / "o.png"        # (OpenEXR's own thread pool would not survive the fork either)
+    out = tmp_path / "o.png"
     p = multiprocessing.get_context("fork").Process(
         target=lambda: bake_to_file(material(), BakeSettings(width=8, height=8, engine="auto"), str(out)))
     p.start()
@@ -294,3 +293,22 @@ def test_a_forked_child_does_not_use_the_parents_context(tmp_path):
         p.kill()
     assert p.exitcode == 0
     assert read(out)[0].get_string_attribute("matc:engine") == "numpy"
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="no fork here")
+def test_gl_asked_for_in_a_forked_child_refuses_the_inherited_context(tmp_path):
+    gl_or_skip()
+    import multiprocessing
+
+    def child():
+        try:
+            bake_array(material(), BakeSettings(width=8, height=8, engine="gl"))
+        except MatcError as e:
+            sys.exit(3 if "fork" in e.diagnostics[0].message else 4)
+
+    p = multiprocessing.get_context("fork").Process(target=child)
+    p.start()
+    p.join(120)
+    if p.is_alive():
+        p.kill()
+    assert p.exitcode == 3
