@@ -65,7 +65,7 @@ from .diagnostics import Diagnostic, MatcError, diag
 from .display import display
 from .limits import MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, MAX_ROW_SAMPLES, MAX_SAMPLES
 from .ir import (Alternative, Animation, Blender, BlendType, Color, Fragment, Geometry, Light,
-                 LightType, Material, Matrix, Noise, Output, Reflection, Texture, Transparency,
+                 LightType, Material, Matrix, Noise, Reflection, Texture, Transparency,
                  View, Volume, ref_fields)
 from .passes.fold import known_constants
 from .semantics import RULES, matrix_rows

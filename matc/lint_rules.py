@@ -7,8 +7,7 @@ never raises, it just has less to say about them.
 from __future__ import annotations
 
 from .diagnostics import Diagnostic, Note, diag
-from .ir import (OUTPUT_LABELS, Alternative, Blender, BlendType, Color, Geometry, Material, Output,
-                 Texture)
+from .ir import (OUTPUT_LABELS, Alternative, Blender, BlendType, Color, Geometry, Material, Texture)
 from .irprint import describe
 from .passes.cycles import is_id, links, successors, topological_order
 from .passes.merge import equivalence_classes

@@ -40,7 +40,6 @@ only on the inputs (no time stamps), and files are written atomically.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path

@@ -39,7 +39,7 @@ import math
 from dataclasses import dataclass
 from typing import Callable, Optional
 
-from .ir import (Alternative, Blender, BlendType, Clamp, Color, Fragment, FragmentType,
+from .ir import (Blender, BlendType, Clamp, Fragment, FragmentType,
                  Matrix, Ramp, RampType)
 
 

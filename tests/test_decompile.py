@@ -5,7 +5,7 @@ import dataclasses
 import math
 
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
 
 from matc import ir
 from matc.decompile import (color_text, decompile, decompile_material, number_text, same_graph, spellable)

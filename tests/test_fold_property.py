@@ -21,7 +21,7 @@ import os
 import struct
 
 import pytest
-from hypothesis import HealthCheck, assume, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings, strategies as st
 
 from matc import ir
 from matc.diagnostics import has_errors

@@ -11,7 +11,7 @@ import pytest
 from matc import ir
 from matc.diagnostics import CODES, Severity
 from matc.ir import (Alternative, Blender, BlendType, Clamp, Color, Geometry, Light, LightType,
-                     Material, Matrix, Noise, NoiseType, Output, Ramp, RampPoint, Reflection, Span,
+                     Material, Matrix, Noise, Output, Ramp, RampPoint, Reflection, Span,
                      Texture, Transparency, Volume)
 from matc.passes import validate
 

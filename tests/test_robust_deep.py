@@ -15,7 +15,6 @@ from pathlib import Path
 
 import pytest
 
-from matc import ir
 from matc.limits import MAX_NESTING
 
 ROOT = Path(__file__).resolve().parent.parent

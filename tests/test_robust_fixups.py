@@ -9,8 +9,6 @@ test, and every run must keep the promises of robust_support.problems."""
 import json
 import os
 import re
-import unicodedata
-from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, given, settings

@@ -24,9 +24,8 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 from .. import ir
-from ..diagnostics import Diagnostic, Note, diag
+from ..diagnostics import Note, diag
 from ..ir import Span
-from ..limits import MAX_NESTING
 from ..semantics import constant_value
 from . import ast as A
 from .builtins import (BLEND_SYMBOLS, BUILTINS, CONSTANT_NAMES, ENUM_WORDS, OUTPUT_PARAMS,

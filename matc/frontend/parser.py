@@ -28,7 +28,7 @@ if "regex" not in sys.modules:
     finally:
         del sys.modules["regex"]
 
-from lark import Lark, Token, Transformer, v_args
+from lark import Lark, Token, Transformer
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
 
 from ..diagnostics import Diagnostic, diag
