@@ -8,14 +8,32 @@ import threading
 
 STACK_BYTES = 512 * 1024 * 1024
 RECURSION_LIMIT = 400_000
+#: Stacks tried in turn: under an address-space limit (ulimit -v, a CI job's
+#: memory cap) 512 MiB may not be mapped, and one eighth of it, with one
+#: eighth of the frames, still serves all but the deepest inputs.
+_STACKS = (STACK_BYTES, STACK_BYTES // 8)
 
 
 def run_deep(fn, *args, **kwargs):
+    for size in _STACKS:
+        started = _start(size, RECURSION_LIMIT * size // STACK_BYTES, fn, args, kwargs)
+        if started is not None:
+            thread, result, error = started
+            thread.join()
+            if error:
+                raise error[0]
+            return result[0]
+    return fn(*args, **kwargs)        # no thread to be had: the caller's stack and limit
+
+
+def _start(size: int, limit: int, fn, args, kwargs):
+    """(thread, result, error) of ``fn`` started on a thread with a ``size``
+    stack, or None where that stack cannot be had."""
     result, error = [], []
 
     def target():
         old = sys.getrecursionlimit()
-        sys.setrecursionlimit(max(old, RECURSION_LIMIT))
+        sys.setrecursionlimit(max(old, limit))
         try:
             result.append(fn(*args, **kwargs))
         except BaseException as e:  # re-raised on the calling thread
@@ -25,15 +43,14 @@ def run_deep(fn, *args, **kwargs):
 
     old_size = threading.stack_size()
     try:
-        threading.stack_size(STACK_BYTES)
-    except (ValueError, RuntimeError):  # platform refuses: run on a normal stack
-        return fn(*args, **kwargs)
+        threading.stack_size(size)
+    except (ValueError, RuntimeError):  # platform refuses the size
+        return None
     try:
         t = threading.Thread(target=target, name="matc-deep")
         t.start()
+    except RuntimeError:                # "can't start new thread": the stack cannot be mapped
+        return None
     finally:
         threading.stack_size(old_size)
-    t.join()
-    if error:
-        raise error[0]
-    return result[0]
+    return t, result, error

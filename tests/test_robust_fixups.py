@@ -498,3 +498,15 @@ def test_an_argument_with_a_nul_character_is_a_usage_error(tmp_path, argv):
     run = forked(tmp_path, argv)
     assert_kept(run)
     assert run.status == 2 and "NUL character" in run.text and "[E901]" in run.text, run.text
+
+
+@pytest.mark.parametrize("argv", [["lint", "m.mat"], ["compile", "m.mat", "-t", "json", "-o", "out.json"],
+                                  ["fmt", "--check", "m.mat"]])
+def test_under_an_address_space_limit_the_deep_stack_gives_way(tmp_path, argv):
+    """A 512 MiB thread stack cannot be mapped under ``ulimit -v`` of a few
+    hundred MiB (nor in a child forked from a large test process): that was
+    RuntimeError "can't start new thread" for every command, lint included."""
+    (tmp_path / "m.mat").write_text(rs.GOOD_MAT)
+    run = rs.run_forked(argv, cwd=tmp_path, memory_bytes=450 << 20)
+    assert_kept(run)
+    assert run.status == 0, run.text
