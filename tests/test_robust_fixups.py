@@ -507,6 +507,6 @@ def test_under_an_address_space_limit_the_deep_stack_gives_way(tmp_path, argv):
     hundred MiB (nor in a child forked from a large test process): that was
     RuntimeError "can't start new thread" for every command, lint included."""
     (tmp_path / "m.mat").write_text(rs.GOOD_MAT)
-    run = rs.run_forked(argv, cwd=tmp_path, memory_bytes=450 << 20)
+    run = rs.run_subprocess(argv, cwd=tmp_path, memory_bytes=450 << 20)    # a fresh process: its own size
     assert_kept(run)
     assert run.status == 0, run.text
