@@ -258,11 +258,13 @@ def test_1000_duplicate_ids_on_one_line_make_a_small_report(tmp_path, fmt):
     p = tmp_path / "dup.vml"
     p.write_text('<?xml version="1.0"?><vml version="1.0"><node-material id="n3" name="m"><fragments>'
                  '<fragment-output id="f0"><label>color</label><front>f1</front></fragment-output>'
-                 + '<fragment-view id="f1"/>' * 1000 + "</fragments></node-material></vml>")
-    assert 24_000 < p.stat().st_size < 27_000 and p.read_text().count("\n") == 0
+                 # 1000 ids given twice: one W607 each (one id given 1000 times is one W607)
+                 + "".join(f'<fragment-view id="f{i}"/>' * 2 for i in range(1, 1001))
+                 + "</fragments></node-material></vml>")
+    assert 50_000 < p.stat().st_size < 60_000 and p.read_text().count("\n") == 0
     r = matc("lint", "-f", fmt, p)
     assert len(r.stdout) < 200_000, len(r.stdout)
-    assert (b"more W607 diagnostics" if fmt != "json" else b'"count": 949') in r.stdout
+    assert (b"more W607 diagnostics" if fmt != "json" else b'"count": 950') in r.stdout
 
 
 def test_the_cap_is_per_code_and_file():
