@@ -236,3 +236,18 @@ def test_many_materials_lint(tmp_path):
     r = matc("lint", "-f", "json", src)
     assert_clean(r, ok=(0,))
     assert len(json.loads(r.stdout)["diagnostics"]) >= 50
+
+
+@pytest.mark.parametrize("src", [
+    # a ramp point that names the binding the ramp is in
+    "material m {\n  b = ramp(light(direct)) {\n    0.0: #000000\n    1.0: b\n  }\n  output color(front: b)\n}\n",
+    # through a second binding, and through the error recovery of a missing ':' (fuzz seed 100, mat #1591)
+    "material m {\n  a = b * 2\n  b = ramp(light(direct)) {\n    0.0: #000000\n    1.0: a\n  }\n"
+    "  output color(front: b)\n}\n",
+    "material m {\n  b = ramp(light(direct)) {\n    0.0: #000000\n    1.0   #ffffff\n  }\n"
+    "  output color(front: b)\n}\n",
+])
+def test_a_constant_that_depends_on_itself_is_e110_not_endless(src):
+    from matc.frontend.loader import load_source
+    loaded = load_source(src, "self.mat")      # used to expand scratch graphs for ever (4 GB in 2 min)
+    assert any(d.code == "E110" and "depends on itself" in d.message for d in loaded.diagnostics)

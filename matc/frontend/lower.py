@@ -62,7 +62,6 @@ class Builder:
         self.next_id = 1
         self.scratch = scratch
         self.scratch_bindings: dict[str, int] = {}
-        self.scratch_active: set = set()
         # Called (and expected to raise) at the fragment past MAX_FRAGMENTS:
         # functions expand inline, so a few lines can ask for 2**40 fragments.
         self.on_full = on_full
@@ -96,6 +95,7 @@ class MaterialLowering:
         self.placeholder: dict[str, int] = {}
         self.resolved: dict[int, Optional[int]] = {}   # placeholder -> root id
         self.state: dict[str, str] = {}                # binding -> "active" | "done"
+        self.expanding: set[str] = set()                # bindings being copied into a scratch graph
         self.uses: dict[str, int] = {}
 
     # ------------------------------------------------------------------ driver
@@ -325,14 +325,17 @@ class MaterialLowering:
         # In a scratch graph (constant evaluation) bindings are copied in.
         if name in bld.scratch_bindings:
             return bld.scratch_bindings[name]
-        if name in bld.scratch_active:
+        # A binding met again while its own expression is being lowered (in the
+        # main graph, or copied into any scratch graph, nested ones included: a
+        # ramp point inside a binding evaluated inside another) depends on itself.
+        if name in self.expanding or self.state.get(name) == "active":
             self.fail("E110", f"'{name}' must be constant here but depends on itself", e.span)
         self.uses[name] += 1
-        bld.scratch_active.add(name)
+        self.expanding.add(name)
         try:
             i = yield (self.bindings[name].expr, Env(None), bld)
         finally:
-            bld.scratch_active.discard(name)
+            self.expanding.discard(name)
         bld.scratch_bindings[name] = i
         return i
 
