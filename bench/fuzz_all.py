@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import copy
 import json
 import multiprocessing
 import os
@@ -286,7 +287,7 @@ def mutate_tree(rng: random.Random, doc, rounds: int = 0):
         path = rng.choice(paths)
         if not path:
             if rng.random() < 0.1:
-                doc = rng.choice(_WRONG)
+                doc = copy.deepcopy(rng.choice(_WRONG))
             continue
         parent = doc
         for k in path[:-1]:
@@ -294,16 +295,18 @@ def mutate_tree(rng: random.Random, doc, rounds: int = 0):
         k = path[-1]
         op = rng.randrange(6)
         if op <= 1:
-            parent[k] = rng.choice(_WRONG + (_deep(rng.choice((50, 1000, 100000)), rng.random() < 0.5),))
+            parent[k] = copy.deepcopy(rng.choice(_WRONG + (_deep(rng.choice((50, 1000, 100000)), rng.random() < 0.5),)))
         elif op == 2:
             parent[k] = hostile_string(rng) if rng.random() < 0.5 else rng.choice(
                 (float("nan"), float("inf"), -0.0, 7, 9, 93, 128, 3, 255, 65535, -2 ** 31, 2 ** 32))
         elif op == 3:
             del parent[k]
         elif op == 4 and isinstance(parent, list):
-            parent[k:k] = [parent[k]] * rng.choice((1, 10, 300))
+            parent[k:k] = [copy.deepcopy(parent[k]) for _ in range(rng.choice((1, 10, 300)))]
         elif isinstance(parent, dict):
-            parent[hostile_string(rng) if rng.random() < 0.5 else "extra"] = rng.choice(_WRONG)
+            # Copies: a shared _WRONG value mutated by a later round would make the
+            # document circular and change what later cases generate.
+            parent[hostile_string(rng) if rng.random() < 0.5 else "extra"] = copy.deepcopy(rng.choice(_WRONG))
     return doc
 
 
