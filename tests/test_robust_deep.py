@@ -251,3 +251,20 @@ def test_a_constant_that_depends_on_itself_is_e110_not_endless(src):
     from matc.frontend.loader import load_source
     loaded = load_source(src, "self.mat")      # used to expand scratch graphs for ever (4 GB in 2 min)
     assert any(d.code == "E110" and "depends on itself" in d.message for d in loaded.diagnostics)
+
+
+def test_error_recovery_never_deep_copies_the_tree_built_so_far(monkeypatch):
+    # Each recovery trial used to deep-copy the parser's value stack (the whole
+    # syntax tree so far): quadratic, 49 s for a 100 KB file of 2,000 errors
+    # (fuzz seed 100, mat #185).  The trial now copies the stack shallowly and
+    # runs no tree builder.
+    import lark.parsers.lalr_parser_state as state
+    from matc.frontend.parser import parse
+    copies = []
+    real = state.deepcopy
+    monkeypatch.setattr(state, "deepcopy", lambda v, *a: copies.append(1) or real(v, *a))
+    src = "material m {\n  a = rgb(1, 1, 1)\n" + "  b = ramp(a) {\n    0.0  #000000\n  }\n" * 200 + \
+        "  output color(front: a)\n}\n"
+    module, diags = parse(src, "many.mat")
+    assert module is not None and len([d for d in diags if d.code == "E100"]) >= 200
+    assert copies == []

@@ -263,6 +263,19 @@ def _expected(names) -> str:
     return "; expected " + (names[0] if len(names) == 1 else ", ".join(names[:-1]) + " or " + names[-1])
 
 
+def _dry_copy(ip):
+    """A copy of the interactive parser to try a token on, without copying the
+    syntax tree built so far (a deep copy per error made recovery quadratic:
+    49 s for a 100 KB file with 2,000 errors) and without running the tree
+    builder, so the trial shares nothing that it could change."""
+    import copy as _copy
+    trial = ip.copy(deepcopy_values=False)
+    conf = _copy.copy(trial.parser_state.parse_conf)
+    conf.callbacks = {}
+    trial.parser_state.parse_conf = conf
+    return trial
+
+
 def _close_all(ip, at: Span) -> bool:
     """At end of file, insert closing tokens until the parse can finish."""
     for _ in range(10000):
@@ -331,7 +344,7 @@ def parse(text: str, file: str = "<input>") -> tuple[Optional[A.Module], list[Di
         # Recovery 1: insert the one closing token that makes the parse go on.
         for ins in _INSERTABLE:
             if ins in accepts:
-                trial = ip.copy()
+                trial = _dry_copy(ip)
                 filler = Token.new_borrow_pos(ins, _FILLER.get(ins, ""), tok)
                 try:
                     trial.feed_token(filler)
