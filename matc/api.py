@@ -25,6 +25,7 @@ from typing import Optional, Sequence
 from .compiler import compile_paths, emit, lint_paths
 from .diagnostics import MatcError, Outcome, exit_status
 from .importer import Imported, import_source as import_
+from .display import display_path
 from .inputs import Source, read_text, source_name
 from .ir import Program
 from .render import Baked, Benched, ContextOptions, Previewed, bake_texture, bench, render_preview
@@ -130,12 +131,30 @@ class Formatted(Outcome):
         return self.text is not None and self.text != self.original
 
 
+_KIND_WORDS = {"json": "matc JSON", "bytes": "a protocol byte stream", "vml": "VML"}
+
+
+def _kind_by_extension(source) -> Optional[str]:
+    from pathlib import Path
+    from .inputs import _EXT
+    if not isinstance(source, str) or source == "-":
+        return None
+    return _EXT.get(Path(source).suffix.lower())
+
+
 def fmt(source) -> Formatted:
     """``source`` (matc language text) in the one canonical layout: comments
     kept, the compiled graph unchanged, formatting twice changes nothing."""
     from .format import format_source
     from .report import remember_source
     name = source_name(source)
+    kind = _kind_by_extension(source)
+    if kind not in (None, "mat"):
+        # Not read as source: a 2 MB VML file is 2 million "unexpected character"s.
+        from .diagnostics import diag
+        return Formatted(name, diagnostics=[diag(
+            "E901", f"matc fmt formats matc source (.mat); {display_path(name)} is {_KIND_WORDS[kind]} "
+                    "(matc import turns it into source)")])
     text, errors = read_text(source)
     if text is None:
         return Formatted(name, diagnostics=errors)

@@ -387,3 +387,15 @@ def test_w408_sees_through_chains_and_shared_imports(tmp_path):
 def test_a_function_used_only_through_another_function_counts(tmp_path):
     files = {"a.mat": 'import "b.mat"\nfn f(x) = g(x)\n', "b.mat": "fn g(x) = x\n"}
     assert _w408(tmp_path, files, 'import "a.mat"\nmaterial m { output color(front: f(1)) }\n') == []
+
+
+@pytest.mark.parametrize("ext,what", [(".vml", "VML"), (".json", "matc JSON"), (".bin", "a protocol byte stream")])
+def test_fmt_refuses_what_is_not_source_without_reading_it_as_source(tmp_path, ext, what):
+    # A 2 MB VML file read as source was 2 million E101s and 43 s (fuzz seed 100, vml #1142).
+    p = tmp_path / f"scene{ext}"
+    p.write_bytes(b"<vml/>" * 1000)
+    for args in (("fmt", p), ("fmt", "--check", p)):
+        r = matc(*args)
+        assert r.returncode == 2
+        err = r.stderr.decode()
+        assert err.count("\n") == 1 and f"is {what}" in err and "[E901]" in err, err
