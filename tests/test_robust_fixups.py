@@ -508,3 +508,15 @@ def test_under_an_address_space_limit_the_deep_stack_gives_way(tmp_path, argv):
     run = rs.run_subprocess(argv, cwd=tmp_path, memory_bytes=450 << 20)    # a fresh process: its own size
     assert_kept(run)
     assert run.status == 0, run.text
+
+
+@pytest.mark.parametrize("form", ["fragment", "compute", "points"])
+def test_a_complete_shader_of_an_input_with_two_materials_of_one_name(form):
+    # JSON (and byte streams) may hold two materials of one name; a complete
+    # shader draws the first (fuzz seed 100, json #7397: ValueError).
+    from matc.backends.glsl import emit_glsl
+    from matc.frontend.loader import load_source
+    from matc.ir import Program
+    m = load_source("material m { output color(front: rgb(1, 0.5, 0.25)) }", "m.mat").materials[0]
+    res = emit_glsl(Program((m, m)), form=form)
+    assert "void main" in res.source

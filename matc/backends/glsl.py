@@ -557,7 +557,9 @@ def emit_glsl(program: Program, *, version: str = "450", form: str = "functions"
     keep, target = None, None
     if form != "functions":
         target, keep = _chosen_sides(program, form, material, output, side)
-        program = Program(tuple(m for m in program.materials if m.name == target), program.source)
+        # The first material of that name: a JSON or byte-stream input may hold
+        # several of one name, and a complete shader draws one.
+        program = Program(tuple(m for m in program.materials if m.name == target)[:1], program.source)
     functions, needs = _functions(program, context, keep)
     return _assemble(version, form, functions, needs, output, side, source_name, context)
 
