@@ -624,9 +624,10 @@ def gen_cli_case(rng: random.Random, index: int) -> Case:
             rest = argv[1:]
             rng.shuffle(rest)
             argv[1:] = rest
-            # shuffled, an output option takes whatever follows it as its file ("-o --fail-on")
-            outputs += [p for i, a in enumerate(argv[1:-1], 1) if OPTIONS[cmd].get(a) == "out"
-                        for p in _may_write(argv[i + 1], a)]
+        # an output option takes whatever follows it as its file ("-o --fail-on"),
+        # after a shuffle or an appended option alike
+        outputs += [p for i, a in enumerate(argv[1:-1], 1) if OPTIONS[cmd].get(a) == "out"
+                    for p in _may_write(argv[i + 1], a)]
         if cmd in ("bake", "preview") and "-o" not in argv:
             argv += ["-o", "o.png"]
             outputs.append("o.png")
