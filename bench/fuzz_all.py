@@ -713,7 +713,10 @@ def execute(case: Case, case_dir: Path) -> list:
     after = rs.snapshot(case_dir)
     input_bytes = sum(len(d) for d in case.files.values()) + len(case.stdin) + sum(len(a) for a in case.argv)
     image_outputs = [o for o in case.outputs if o.endswith((".exr", ".png"))]
-    found = rs.problems(run, input_bytes, _output_bytes(case_dir, set(case.outputs) - set(image_outputs)),
+    # Only outputs the run wrote count: fmt may rewrite its inputs, but one it
+    # refused (a 16 MiB sparse file) is not 16 MiB of output.
+    written = {o for o in case.outputs if before.get(o) != after.get(o)} - set(image_outputs)
+    found = rs.problems(run, input_bytes, _output_bytes(case_dir, written),
                         check_stdout_controls=case.text_stdout)
     changed = [c for c in rs.touched(before, after, case.outputs) if not _bitmap_image(c, case)]
     if changed:

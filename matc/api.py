@@ -142,6 +142,13 @@ def _kind_by_extension(source) -> Optional[str]:
     return _EXT.get(Path(source).suffix.lower())
 
 
+def _not_source(name: str, kind: str) -> "Formatted":
+    from .diagnostics import diag
+    return Formatted(name, diagnostics=[diag(
+        "E901", f"matc fmt formats matc source (.mat); {display_path(name)} is {_KIND_WORDS[kind]} "
+                "(matc import turns it into source)")])
+
+
 def fmt(source) -> Formatted:
     """``source`` (matc language text) in the one canonical layout: comments
     kept, the compiled graph unchanged, formatting twice changes nothing."""
@@ -151,13 +158,13 @@ def fmt(source) -> Formatted:
     kind = _kind_by_extension(source)
     if kind not in (None, "mat"):
         # Not read as source: a 2 MB VML file is 2 million "unexpected character"s.
-        from .diagnostics import diag
-        return Formatted(name, diagnostics=[diag(
-            "E901", f"matc fmt formats matc source (.mat); {display_path(name)} is {_KIND_WORDS[kind]} "
-                    "(matc import turns it into source)")])
+        return _not_source(name, kind)
     text, errors = read_text(source)
     if text is None:
         return Formatted(name, diagnostics=errors)
+    head = text.lstrip()[:1]
+    if kind is None and head in ("<", "{"):     # another extension, or stdin: VML or JSON by content
+        return _not_source(name, "vml" if head == "<" else "json")
     remember_source(name, text)
     try:
         return Formatted(name, text, format_source(text, name))

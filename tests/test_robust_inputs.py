@@ -399,3 +399,13 @@ def test_fmt_refuses_what_is_not_source_without_reading_it_as_source(tmp_path, e
         assert r.returncode == 2
         err = r.stderr.decode()
         assert err.count("\n") == 1 and f"is {what}" in err and "[E901]" in err, err
+
+
+def test_fmt_refuses_vml_or_json_content_under_another_name(tmp_path):
+    # fuzz seed 100, vml #1993: 700 KB of VML named in.txt, 19 s of E101s.
+    p = tmp_path / "in.txt"
+    p.write_bytes(b"<vml>" + b"<a>" * 1000)
+    r = matc("fmt", "--diff", p)
+    assert r.returncode == 2 and "is VML" in r.stderr.decode()
+    r = matc("fmt", "-", input=b'  {"format": "matc-graph"}')
+    assert r.returncode == 2 and "is matc JSON" in r.stderr.decode()
