@@ -134,15 +134,30 @@ def get_engine(name: str) -> Callable:
     return ENGINES[name]
 
 
-def resolve_engine(settings: BakeSettings) -> tuple[str, list[str]]:
+#: auto bakes with numpy below this many evaluated points (pixels x samples),
+#: where a GL context and a shader compile cost more than the bake, and above
+#: this many fragments, where Mesa's shader compiler takes minutes (a chain of
+#: 1,500 fragments: over a minute; numpy: well under a second).
+AUTO_GL_MIN_POINTS = 256 * 256
+AUTO_GL_MAX_FRAGMENTS = 1000
+
+
+def resolve_engine(settings: BakeSettings, material: Optional[Material] = None) -> tuple[str, list[str]]:
     """The engine that bakes ``settings`` (``auto`` resolved) and, for auto,
     why each engine before it was passed over (one line each, for a -v note).
     Asking for auto never fails and never prints: an engine that is not
     installed, or whose ``unusable(settings)`` gives a reason (gl: no GL
-    driver, float64), is skipped."""
+    driver, float64), is skipped, and so is every engine but numpy for a
+    small bake or a large material (AUTO_GL_MIN_POINTS, AUTO_GL_MAX_FRAGMENTS)."""
     if settings.engine != engines.AUTO:
         get_engine(settings.engine)
         return settings.engine, []
+    points = settings.width * settings.height * settings.samples
+    if points < AUTO_GL_MIN_POINTS:
+        return engines.REFERENCE, [f"others: {points} points is a bake too small to pay for their start-up"]
+    if material is not None and len(material.fragments) > AUTO_GL_MAX_FRAGMENTS:
+        return engines.REFERENCE, [f"others: {len(material.fragments)} fragments take their shader "
+                                   "compilers minutes"]
     passed: list[str] = []
     for name in engines.AUTO_ORDER:
         if name == engines.REFERENCE:
@@ -216,7 +231,7 @@ def start_engine(material: Material, settings: BakeSettings, context: BakeContex
     auto an engine that fails to set up (a GL driver that refuses the shader)
     gives way to numpy, which bakes everything; an engine asked for by name
     reports its error."""
-    name, passed = resolve_engine(settings)
+    name, passed = resolve_engine(settings, material)
     while True:
         fn = get_engine(name)
         start = getattr(fn, "start", None)

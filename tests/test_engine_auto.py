@@ -185,6 +185,9 @@ def test_cli_default_is_auto_and_gl_float64_is_a_usage_error(tmp_path):
     gl_or_skip()
     r = run("bake", str(MARBLE), "-o", str(out), "--size", "8")
     assert r.exit_code == 0 and r.output == ""
+    assert read(out)[0].get_string_attribute("matc:engine") == "numpy"     # too small to pay for GL
+    r = run("bake", str(MARBLE), "-o", str(out), "--size", "256")
+    assert r.exit_code == 0 and r.output == ""
     assert read(out)[0].get_string_attribute("matc:engine").startswith("gl (compute form")
     r = run("bake", str(MARBLE), "-o", str(out), "--size", "8", "--engine", "gl", "--precision", "float64")
     assert r.exit_code == 2 and "float32" in r.output
@@ -312,3 +315,13 @@ def test_gl_asked_for_in_a_forked_child_refuses_the_inherited_context(tmp_path):
     if p.is_alive():
         p.kill()
     assert p.exitcode == 3
+
+
+def test_auto_takes_numpy_for_a_material_too_large_for_a_shader_compiler():
+    from matc.bake import AUTO_GL_MAX_FRAGMENTS, resolve_engine
+    from matc.frontend.loader import load_source
+    chain = "".join(f"  x{i} = x{i - 1} * 0.5\n" for i in range(1, AUTO_GL_MAX_FRAGMENTS + 1))
+    m = load_source("material m {\n  x0 = rgb(1, 1, 1)\n" + chain
+                    + f"  output color(front: x{AUTO_GL_MAX_FRAGMENTS} * light(direct))\n}}\n", "big.mat").materials[0]
+    name, passed = resolve_engine(BakeSettings(engine="auto", width=1024, height=1024), m)
+    assert name == "numpy" and "fragments" in passed[0]
