@@ -728,7 +728,9 @@ def decompile(materials: Iterable[ir.Material], *, title: Optional[str] = None,
             n += 1
             name = f"{base}_{n}"
         seen.add(name)
-        if name != m.name:
+        # A hyphen written as an underscore ("cylinder-mat", as Verse tools name
+        # materials) is the expected spelling, not worth a warning on every file.
+        if name != m.name and (n > 1 or name != m.name.replace("-", "_")):
             diags.append(diag("W620", f"material '{m.name}': its name is not a name in the language "
                                       f"or is taken; written as {name}", m.span))
         import dataclasses
