@@ -140,6 +140,17 @@ HANG_SECONDS = 20
 
 def run_forked(argv, stdin: bytes = b"", timeout: float = HANG_SECONDS, memory_bytes: int | None = 4 << 30,
                cwd=None) -> Run:
+    """:func:`_run_forked_once`, and once more if that hung: a child forked
+    from a pytest process that has run threads (OpenEXR's pool, GL, matc's deep
+    stack) can inherit a lock held at the fork and deadlock before matc runs (1
+    in ~2,600 forked runs in CI).  A real hang hangs twice."""
+    run = _run_forked_once(argv, stdin, timeout, memory_bytes, cwd)
+    if run.status == "hang":
+        run = _run_forked_once(argv, stdin, timeout, memory_bytes, cwd)
+    return run
+
+
+def _run_forked_once(argv, stdin: bytes, timeout: float, memory_bytes, cwd) -> Run:
     """:func:`run_inprocess` in a forked child (cheap: the parent's imports
     are kept) under an address-space limit; a child past ``timeout`` seconds
     is killed and the run's status is "hang".  Falls back to run_inprocess
