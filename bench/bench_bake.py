@@ -30,11 +30,11 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from matc import ir, noise  # noqa: E402
-from matc.bake import BakeSettings, bake_array, bake_to_file  # noqa: E402
+from matc.runtime.bake import BakeSettings, bake_array, bake_to_file  # noqa: E402
 from matc.compiler import compile_paths  # noqa: E402
-from matc.context import BakeContext  # noqa: E402
-from matc.evaluate import evaluate, output_root, plane_points  # noqa: E402
-from matc.semantics import RULES, SCALAR  # noqa: E402
+from matc.runtime.context import BakeContext  # noqa: E402
+from matc.runtime.evaluate import evaluate, output_root, plane_points  # noqa: E402
+from matc.semantics.rules import RULES, SCALAR  # noqa: E402
 
 MATERIAL = ROOT / "stdlib_materials" / "marble.mat"
 

@@ -42,11 +42,11 @@ def main() -> int:
     args = ap.parse_args()
 
     import numpy as np
-    from matc.bake import BakeSettings, _Writer, bake_array, bake_to_file
+    from matc.runtime.bake import BakeSettings, _Writer, bake_array, bake_to_file
     from matc.cli import main as cli_main
     from matc.compiler import compile_paths
-    from matc.context import BakeContext
-    from matc.gl_engine import Timings, bake_image_gl, gl_refusal, gl_context
+    from matc.runtime.context import BakeContext
+    from matc.runtime.gl_engine import Timings, bake_image_gl, gl_refusal, gl_context
 
     why = gl_refusal()
     if why is not None:

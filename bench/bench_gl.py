@@ -36,12 +36,12 @@ def main() -> int:
     os.environ.setdefault("MESA_SHADER_CACHE_DISABLE", "true")
 
     import numpy as np
-    from matc.bake import BakeSettings, bake_array
+    from matc.runtime.bake import BakeSettings, bake_array
     from matc.backends.glsl import emit_glsl
     from matc.compiler import compile_paths
-    from matc.context import BakeContext
-    from matc.gl_engine import GlUnavailable, _compile, bake_image_gl, gl_context
-    from matc.ir import Program
+    from matc.runtime.context import BakeContext
+    from matc.runtime.gl_engine import GlUnavailable, _compile, bake_image_gl, gl_context
+    from matc.ir.fragments import Program
 
     try:
         ctx = gl_context()

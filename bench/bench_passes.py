@@ -20,7 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from matc.ir import (Blender, BlendType, Clamp, Color, Geometry, Light, LightType,  # noqa: E402
+from matc.ir.fragments import (Blender, BlendType, Clamp, Color, Geometry, Light, LightType,  # noqa: E402
                      Material, Matrix, Noise, Output, Ramp, RampPoint, Texture)
 from matc.passes import PIPELINE, run_pipeline  # noqa: E402
 

@@ -25,9 +25,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from matc.backends.wire import EncodeError, encode_material, wire_ids  # noqa: E402
-from matc.backends.wire_decode import decode_stream  # noqa: E402
+from matc.readers.wire import decode_stream  # noqa: E402
 from matc.diagnostics import CODES, Diagnostic  # noqa: E402
-from matc.ir import (ENUM, FRAGMENT_CLASSES, MATRIX16, NAME, NODE, RAMP_POINTS, REAL,  # noqa: E402
+from matc.ir.fragments import (ENUM, FRAGMENT_CLASSES, MATRIX16, NAME, NODE, RAMP_POINTS, REAL,  # noqa: E402
                      REF, BOOL, FragmentType, Material, RampPoint, fragment_key, remap_refs,
                      wire_fields)
 

@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from matc.diagnostics import MatcError  # noqa: E402
-from matc.preview import render_gallery  # noqa: E402
+from matc.runtime.preview import render_gallery  # noqa: E402
 from matc.report import format_text  # noqa: E402
 
 

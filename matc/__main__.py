@@ -1,3 +1,3 @@
-from .cli import main
+from matc.cli import main
 
 main()

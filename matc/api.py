@@ -22,13 +22,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
-from .compiler import compile_paths, emit, lint_paths
-from .diagnostics import MatcError, Outcome, exit_status
-from .importer import Imported, import_source as import_
-from .display import display_path
-from .inputs import Source, read_text, source_name
-from .ir import Program
-from .render import Baked, Benched, ContextOptions, Previewed, bake_texture, bench, render_preview
+from matc.compiler import compile_paths, emit, lint_paths
+from matc.diagnostics import MatcError, Outcome, exit_status
+from matc.readers.importer import Imported, import_source as import_
+from matc.display import display_path
+from matc.system.inputs import Source, read_text, source_name
+from matc.ir.fragments import Program
+from matc.runtime.render import Baked, Benched, ContextOptions, Previewed, bake_texture, bench, render_preview
 
 __all__ = ["Source", "ContextOptions", "exit_status", "compile", "lint", "fmt", "import_", "bake_texture",
            "render_preview", "bench", "Compiled", "Linted", "Formatted", "Imported", "Baked", "Previewed",
@@ -62,7 +62,7 @@ def compile(sources, *, target: str = "bytes", optimise: bool = True, emit_ir: b
             glsl_side: str = "front", interface: bool = False) -> Compiled:
     """Read, check and optimise ``sources`` (``optimise=False``: -O0, check only)
     and emit ``target``: "bytes" (Verse protocol), "json" or "glsl".
-    ``scene`` (a scene file or matc.scene.Scene) prunes each material to what it renders; for GLSL
+    ``scene`` (a scene file or matc.readers.scene.Scene) prunes each material to what it renders; for GLSL
     its context gives the uniforms' initial values.  The other keywords are
     matc-compile(1)'s options of the same names."""
     res = compile_paths(_sources(sources), optimise=optimise, emit_ir=emit_ir, kind=input_format,
@@ -89,14 +89,14 @@ def compile(sources, *, target: str = "bytes", optimise: bool = True, emit_ir: b
 
 
 def _glsl(program, version, form, output, side, materials, scene, interface):
-    from .backends.glsl import emit_glsl, interface_json
+    from matc.backends.glsl import emit_glsl, interface_json
     # the scene's lights, environment, layers and choices become the uniforms'
     # initial values and the compute form's bake plane
     context = None
     if isinstance(scene, str):
-        from .scene import load_scene
+        from matc.readers.scene import load_scene
         context = load_scene(scene).context()
-    elif scene is not None:         # a matc.scene.Scene
+    elif scene is not None:         # a matc.readers.scene.Scene
         context = scene.context()
     res = emit_glsl(program, version=version, form=form, output=output, side=side,
                     material=materials[0] if materials else None, context=context, source_name=program.source)
@@ -136,14 +136,14 @@ _KIND_WORDS = {"json": "matc JSON", "bytes": "a protocol byte stream", "vml": "V
 
 def _kind_by_extension(source) -> Optional[str]:
     from pathlib import Path
-    from .inputs import _EXT
+    from matc.system.inputs import _EXT
     if not isinstance(source, str) or source == "-":
         return None
     return _EXT.get(Path(source).suffix.lower())
 
 
 def _not_source(name: str, kind: str) -> "Formatted":
-    from .diagnostics import diag
+    from matc.diagnostics import diag
     return Formatted(name, diagnostics=[diag(
         "E901", f"matc fmt formats matc source (.mat); {display_path(name)} is {_KIND_WORDS[kind]} "
                 "(matc import turns it into source)")])
@@ -152,8 +152,8 @@ def _not_source(name: str, kind: str) -> "Formatted":
 def fmt(source) -> Formatted:
     """``source`` (matc language text) in the one canonical layout: comments
     kept, the compiled graph unchanged, formatting twice changes nothing."""
-    from .format import format_source
-    from .report import remember_source
+    from matc.frontend.format import format_source
+    from matc.report import remember_source
     name = source_name(source)
     kind = _kind_by_extension(source)
     if kind not in (None, "mat"):

@@ -6,7 +6,7 @@ used, so ``matc lint`` never pays for the imports of ``matc bake``.
 Exit codes (every command): 0 success; 1 the input has errors (or, for lint,
 findings at or above --fail-on); 2 usage errors, unreadable/unwritable files
 (standard output included) and internal errors; 128 + n when signal n
-(SIGHUP, SIGINT, SIGTERM) stopped a write (see matc.atomic).
+(SIGHUP, SIGINT, SIGTERM) stopped a write (see matc.system.atomic).
 """
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ import sys
 
 import click
 
-from . import __version__
+from matc import __version__
 
 EXIT_OK, EXIT_FINDINGS, EXIT_TROUBLE = 0, 1, 2
 
@@ -62,7 +62,9 @@ def cli():
 
 
 def main(argv=None):
-    from . import atomic, report, streams
+    from matc import report
+    from matc.system import atomic
+    from matc.system import streams
     atomic.forget_inputs()      # each run's state starts empty, in-process runs too
     report.forget_sources()
     streams.setup()
@@ -89,12 +91,12 @@ def main(argv=None):
 
 def _error(message: str, code: str = "E900") -> None:
     """A one-line diagnostic without a location, as matc.report writes them."""
-    from .display import display
+    from matc.display import display
     click.echo(f"matc: error: {display(message, limit=None)} [{code}]", err=True)
 
 
 def _interrupted(signum: int) -> int:
-    from .atomic import Interrupted
+    from matc.system.atomic import Interrupted
     e = Interrupted(signum)
     click.echo(f"matc: interrupted by {e.name}; no output was left half-written", err=True)
     return e.exit_status
@@ -103,9 +105,9 @@ def _interrupted(signum: int) -> int:
 def _run(argv) -> int:
     """The command's exit status; whatever it raised, reported in one line."""
     import signal
-    from . import streams
-    from .atomic import Interrupted
-    from .diagnostics import MatcError
+    from matc.system import streams
+    from matc.system.atomic import Interrupted
+    from matc.diagnostics import MatcError
     if argv is not None and any("\0" in os.fsdecode(a) for a in argv):
         # Only a caller in-process can pass one (a real argv cannot hold NUL); no
         # path or option can, and os.stat would raise inside click.
@@ -126,8 +128,8 @@ def _run(argv) -> int:
         cause = e.__cause__ or e.__context__
         rc = _interrupted(cause.signum if isinstance(cause, Interrupted) else signal.SIGINT)
     except MatcError as e:
-        from .commands.common import show
-        from .diagnostics import exit_status
+        from matc.commands.common import show
+        from matc.diagnostics import exit_status
         show(list(e.diagnostics))
         rc = exit_status(e.diagnostics) or EXIT_TROUBLE     # it stopped the run: never success
     except BrokenPipeError:
@@ -142,13 +144,13 @@ def _run(argv) -> int:
             streams.silence_stdout()
             _error(f"cannot write standard output: {e.strerror or e}")
         else:
-            from .display import display_path
+            from matc.display import display_path
             _error(f"{display_path(e.filename)}: {e.strerror or e}")
         rc = EXIT_TROUBLE
     except Exception as e:  # never a traceback, unless asked for
         if os.environ.get("MATC_DEBUG"):
             raise
-        from .display import display
+        from matc.display import display
         click.echo(f"matc: internal error: {type(e).__name__}: {display(str(e))} "
                    "(set MATC_DEBUG=1 for a traceback)", err=True)
         rc = EXIT_TROUBLE

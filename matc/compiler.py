@@ -7,10 +7,10 @@ import os
 from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
-from .deep import run_deep
-from .diagnostics import Diagnostic, dedupe, diag, has_errors
-from .inputs import Source, read_input
-from .ir import Material, Program
+from matc.system.deep import run_deep
+from matc.diagnostics import Diagnostic, dedupe, diag, has_errors
+from matc.system.inputs import Source, read_input
+from matc.ir.fragments import Material, Program
 
 TARGETS = ("bytes", "json")
 
@@ -45,8 +45,8 @@ def _scene(scene, diags: list):
     """A Scene from a Scene or a scene file path (errors into ``diags``)."""
     if scene is None or not isinstance(scene, str):
         return scene
-    from .diagnostics import MatcError
-    from .scene import load_scene
+    from matc.diagnostics import MatcError
+    from matc.readers.scene import load_scene
     try:
         return load_scene(scene)
     except MatcError as e:
@@ -57,15 +57,15 @@ def _scene(scene, diags: list):
 def _apply_scene(m: Material, scene, diags: list) -> Material:
     if scene is None:
         return m
-    from .scene import apply_scene
+    from matc.readers.scene import apply_scene
     m, sd = apply_scene(m, scene)
     diags.extend(sd)
     return m
 
 
 def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None) -> CompileResult:
-    from .passes import PIPELINE, run_pipeline
-    from .irprint import format_material
+    from matc.passes import PIPELINE, run_pipeline
+    from matc.ir.printer import format_material
 
     checks = {p.name for p in PIPELINE if p.kind == "check"}
 
@@ -99,15 +99,15 @@ def compile_paths(paths: Sequence[str], *, optimise: bool = True, emit_ir: bool 
                   kind: Optional[str] = None, materials: Optional[Sequence[str]] = None,
                   scene=None) -> CompileResult:
     """Read, check and optimise every material of ``paths`` ("-" is stdin; a
-    matc.inputs.Source is text or bytes given directly).
-    ``scene`` (a matc.scene.Scene or a scene file path) first prunes each
-    material to what that scene renders (matc.scene.apply_scene)."""
+    matc.system.inputs.Source is text or bytes given directly).
+    ``scene`` (a matc.readers.scene.Scene or a scene file path) first prunes each
+    material to what that scene renders (matc.readers.scene.apply_scene)."""
     return run_deep(_compile, list(paths), optimise, emit_ir, kind, materials, scene)
 
 
 def _lint(paths, kind, scene=None) -> list[Diagnostic]:
-    from .passes import run_pipeline
-    from .lint_rules import lint_material
+    from matc.passes import run_pipeline
+    from matc.passes.lint import lint_material
 
     diags: list[Diagnostic] = []
     scene = _scene(scene, diags)
@@ -175,9 +175,9 @@ def emit(program: Program, target: str, *, node_id: int = 0, create_node: bool =
          real64_order: str = "reference") -> bytes:
     """The program in a back-end's format."""
     if target == "bytes":
-        from .backends.wire import encode_program
+        from matc.backends.wire import encode_program
         return encode_program(program, node_id, create_node=create_node, real64_order=real64_order)
     if target == "json":
-        from .backends.json_graph import to_json
+        from matc.backends.json_graph import to_json
         return to_json(program).encode("utf-8")
     raise ValueError(target)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 from typing import Optional
 
-from .ir import Span
+from matc.ir.fragments import Span
 
 
 class Severity(IntEnum):

@@ -8,7 +8,7 @@ from __future__ import annotations
 import re
 import unicodedata
 
-from .limits import MAX_SHOWN_CHARS
+from matc.limits import MAX_SHOWN_CHARS
 
 _SHORT = {"\t": "\\t", "\n": "\\n", "\r": "\\r", "\\": "\\\\"}
 

@@ -15,11 +15,11 @@ from bisect import bisect_left
 from pathlib import Path
 from typing import Iterable, Optional
 
-from . import __version__
-from .diagnostics import CODES, Diagnostic, Note, Severity
-from .display import display, json_safe
-from .ir import Span
-from .limits import MAX_DIAGNOSTICS_PER_CODE, MAX_EXCERPT_CHARS, MAX_MESSAGE_CHARS, MAX_NOTES_SHOWN
+from matc import __version__
+from matc.diagnostics import CODES, Diagnostic, Note, Severity
+from matc.display import display, json_safe
+from matc.ir.fragments import Span
+from matc.limits import MAX_DIAGNOSTICS_PER_CODE, MAX_EXCERPT_CHARS, MAX_MESSAGE_CHARS, MAX_NOTES_SHOWN
 
 _SOURCES: dict[str, str] = {}
 _LINE_INDEX: dict[str, list[int]] = {}

@@ -20,7 +20,7 @@ import math
 
 from hypothesis import strategies as st
 
-from matc.ir import (BOOL, ENUM, FRAGMENT_CLASSES, IDENTITY16, MATRIX16, NAME, NAME_MAX_BYTES,
+from matc.ir.fragments import (BOOL, ENUM, FRAGMENT_CLASSES, IDENTITY16, MATRIX16, NAME, NAME_MAX_BYTES,
                      NO_NODE, NODE, OUTPUT_LABELS, RAMP_MAX_POINTS, RAMP_POINTS, REAL, REF,
                      FragmentType, Material, Program, RampPoint, wire_fields)
 

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from matc import benchmark as bm
+from matc.runtime import benchmark as bm
 from matc.compiler import compile_paths
-from matc.context import BakeContext
+from matc.runtime.context import BakeContext
 from matc.diagnostics import MatcError
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -539,7 +539,7 @@ def test_lint_and_compile_do_not_import_numpy_or_oiio(args):
 
 def test_atomic_output_gets_the_usual_file_mode(tmp_path):
     import os
-    from matc.atomic import write_atomic
+    from matc.system.atomic import write_atomic
     out = tmp_path / "o.bin"
     write_atomic(str(out), b"x")
     umask = os.umask(0)

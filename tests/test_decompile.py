@@ -7,9 +7,9 @@ import math
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-from matc import ir
-from matc.decompile import (color_text, decompile, decompile_material, number_text, same_graph, spellable)
-from matc.format import format_source
+from matc.ir import fragments as ir
+from matc.backends.decompile import (color_text, decompile, decompile_material, number_text, same_graph, spellable)
+from matc.frontend.format import format_source
 from matc.frontend.loader import load_source
 from matc.passes import run_pipeline
 from strategies import materials

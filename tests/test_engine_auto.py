@@ -16,8 +16,12 @@ import OpenImageIO as oiio
 import pytest
 from click.testing import CliRunner
 
-from matc import bake, engines, noise
-from matc.bake import BakeSettings, bake_array, bake_to_file, resolve_engine
+from matc.runtime import bake
+
+from matc.runtime import engines
+
+from matc.semantics import noise
+from matc.runtime.bake import BakeSettings, bake_array, bake_to_file, resolve_engine
 from matc.cli import cli
 from matc.compiler import compile_paths
 from matc.diagnostics import MatcError
@@ -33,7 +37,7 @@ def material(path=MARBLE):
 
 
 def gl_or_skip():
-    from matc.gl_engine import gl_refusal
+    from matc.runtime.gl_engine import gl_refusal
     why = gl_refusal()
     if why is not None:
         pytest.skip(why)
@@ -98,7 +102,7 @@ def test_gl_and_numpy_bake_the_same_bits_in_any_bands(samples, output):
 
 def test_gl_compute_bands_match_one_dispatch_over_the_whole_plane():
     gl_or_skip()
-    from matc.gl_engine import bake_image_gl
+    from matc.runtime.gl_engine import bake_image_gl
     m = material()
     whole = bake_image_gl(m, width=70, height=45)
     banded = bake_array(m, BakeSettings(width=70, height=45, engine="gl"), band_points=70 * 4)
@@ -318,7 +322,7 @@ def test_gl_asked_for_in_a_forked_child_refuses_the_inherited_context(tmp_path):
 
 
 def test_auto_takes_numpy_for_a_material_too_large_for_a_shader_compiler():
-    from matc.bake import AUTO_GL_MAX_FRAGMENTS, resolve_engine
+    from matc.runtime.bake import AUTO_GL_MAX_FRAGMENTS, resolve_engine
     from matc.frontend.loader import load_source
     chain = "".join(f"  x{i} = x{i - 1} * 0.5\n" for i in range(1, AUTO_GL_MAX_FRAGMENTS + 1))
     m = load_source("material m {\n  x0 = rgb(1, 1, 1)\n" + chain

@@ -7,15 +7,15 @@ import warnings
 import numpy as np
 import pytest
 
-from matc import ir
-from matc.context import BakeContext, Environment, LightSource
+from matc.ir import fragments as ir
+from matc.runtime.context import BakeContext, Environment, LightSource
 from matc.diagnostics import MatcError
-from matc.evaluate import check_context, evaluate, needed, output_root, plane_points
+from matc.runtime.evaluate import check_context, evaluate, needed, output_root, plane_points
 from matc.frontend.loader import load_source
-from matc.ir import (Alternative, Blender, BlendType, Color, Geometry, Material, Output, Ramp, RampChannel,
+from matc.ir.fragments import (Alternative, Blender, BlendType, Color, Geometry, Material, Output, Ramp, RampChannel,
                      RampPoint, RampType, Texture)
 from matc.passes import run_pipeline
-from matc.semantics import SCALAR, ramp as ramp_rule
+from matc.semantics.rules import SCALAR, ramp as ramp_rule
 
 F32, F64 = np.float32, np.float64
 

@@ -5,9 +5,9 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from matc.context import BakeContext, Environment
+from matc.runtime.context import BakeContext, Environment
 from matc.diagnostics import MatcError
-from matc.evaluate import check_context, evaluate, load_image, plane_points
+from matc.runtime.evaluate import check_context, evaluate, load_image, plane_points
 from matc.frontend.loader import load_source
 
 F64 = np.float64

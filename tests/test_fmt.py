@@ -11,9 +11,9 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from matc import ir
+from matc.ir import fragments as ir
 from matc.diagnostics import MatcError
-from matc.format import format_source
+from matc.frontend.format import format_source
 from matc.frontend.loader import load_source
 from matc.frontend.parser import _parser
 

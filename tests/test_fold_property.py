@@ -23,13 +23,13 @@ import struct
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from matc import ir
+from matc.ir import fragments as ir
 from matc.diagnostics import has_errors
-from matc.ir import (Alternative, Animation, Blender, BlendType, Clamp, Color, FragmentType, Geometry,
+from matc.ir.fragments import (Alternative, Animation, Blender, BlendType, Clamp, Color, FragmentType, Geometry,
                      Light, LightType, Material, Matrix, Noise, NoiseType, Output, Ramp, RampChannel,
                      RampPoint, RampType, Reflection, Texture, Transparency, View, Volume)
 from matc.passes import run_pipeline, validate
-from matc.semantics import constant_value
+from matc.semantics.rules import constant_value
 
 EXAMPLES = int(os.environ.get("MATC_FOLD_EXAMPLES", "200"))
 SETTINGS = settings(max_examples=EXAMPLES, deadline=None,

@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from matc import ir
+from matc.ir import fragments as ir
 from matc.frontend.loader import load_source
 from matc.frontend.parser import parse
 
@@ -208,7 +208,7 @@ def test_unused_import_is_a_warning(tmp_path):
 
 
 def test_deep_nesting_does_not_recurse_out():
-    from matc.deep import run_deep
+    from matc.system.deep import run_deep
     src = "material m { output color(" + "(" * 10000 + "view()" + ")" * 10000 + " + " + \
           " + ".join(["1"] * 10000) + ") }"
     mats, diags = run_deep(lower, src)

@@ -18,7 +18,7 @@ from glsl_support import STAGE, assert_glslang_ok, functions_harness
 from matc.backends.glsl import (FORMS, VERSIONS, emit_glsl, float32_bits, float_literal,
                                 function_name, mangle, to_float32)
 from matc.diagnostics import MatcError
-from matc.ir import (Blender, BlendType, Clamp, Color, Material, Matrix, Noise, NoiseType, Output,
+from matc.ir.fragments import (Blender, BlendType, Clamp, Color, Material, Matrix, Noise, NoiseType, Output,
                      Program, Ramp, RampChannel, RampPoint, RampType, View)
 
 # --------------------------------------------------------------------------- literals
@@ -299,7 +299,7 @@ GOLDEN_FORMS = {
 
 
 def _golden_context():
-    from matc.context import DEFAULT_LAYERS, BakeContext
+    from matc.runtime.context import DEFAULT_LAYERS, BakeContext
     return BakeContext(layers={**DEFAULT_LAYERS, "a": "u", "b": "position", "c": (0.25, -0.0, 2.0)})
 
 
@@ -339,7 +339,7 @@ def test_compile_path_does_not_import_numpy():
 
 
 def test_noise_constants_are_read_from_noise_module():
-    import matc.noise as noise
+    import matc.semantics.noise as noise
     from matc.backends.glsl import _noise_constants
     k = _noise_constants()
     for name in ("PERIOD", "PERM", "GRADIENTS", "POINT_JITTER_SALT", "POINT_VALUE_SALT",

@@ -22,9 +22,9 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from glsl_support import STAGE, assert_glslang_all_ok, functions_harness, require_gl
 from matc.backends.glsl import FORMS, VERSIONS, emit_glsl
 from matc.compiler import compile_paths
-from matc.context import BakeContext, Environment, LightSource
-from matc.evaluate import evaluate, plane_points
-from matc.ir import FragmentType, Geometry, Material, Program, Texture
+from matc.runtime.context import BakeContext, Environment, LightSource
+from matc.runtime.evaluate import evaluate, plane_points
+from matc.ir.fragments import FragmentType, Geometry, Material, Program, Texture
 
 ROOT = Path(__file__).resolve().parent.parent
 STDLIB = sorted(p for p in (ROOT / "stdlib_materials").glob("*.mat") if p.name != "common.mat")
@@ -56,7 +56,7 @@ def _forms(version):
 def _layer_context(program: Program) -> BakeContext:
     """The default context, plus every geometry layer the program reads (as the
     position) so the compute form can be written."""
-    from matc.context import DEFAULT_LAYERS
+    from matc.runtime.context import DEFAULT_LAYERS
     names = {l for m in program.materials for f in m.fragments.values() if isinstance(f, Geometry)
              for l in (f.layer_r, f.layer_g, f.layer_b) if l}
     return BakeContext(layers={**{n: "position" for n in names}, **DEFAULT_LAYERS})
@@ -167,7 +167,7 @@ CONTEXTS = {
 @pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
 def test_stdlib_on_gl_matches_evaluator(path, ctxname, images):
     require_gl()
-    from matc.gl_engine import bake_image_gl, evaluate_gl
+    from matc.runtime.gl_engine import bake_image_gl, evaluate_gl
     program = _stdlib(path)
     ctx = _context_for(program, images, **CONTEXTS[ctxname])
     for m, label, side in _sides(program):
@@ -200,7 +200,7 @@ def _extreme_points(n_extra: int = 0, seed: int = 3):
 @pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
 def test_stdlib_on_gl_matches_evaluator_at_extremes(path, images):
     require_gl()
-    from matc.gl_engine import evaluate_gl
+    from matc.runtime.gl_engine import evaluate_gl
     program = _stdlib(path)
     pts, n = _extreme_points(200)
     for ctxname in ("default", "sky+point"):
@@ -214,7 +214,7 @@ def test_stdlib_on_gl_matches_evaluator_at_extremes(path, images):
 @pytest.mark.parametrize("name", sorted(_golden_programs()))
 def test_golden_programs_on_gl(name, images):
     require_gl()
-    from matc.gl_engine import evaluate_gl
+    from matc.runtime.gl_engine import evaluate_gl
     program = _golden_programs()[name]
     pts, n = _extreme_points(100)
     ctx = _context_for(program, images, environment=Environment("sky"))
@@ -230,7 +230,7 @@ def test_golden_programs_on_gl(name, images):
 
 def test_environment_image_and_irradiance(images, tmp_path):
     require_gl()
-    from matc.gl_engine import evaluate_gl
+    from matc.runtime.gl_engine import evaluate_gl
     src = tmp_path / "e.mat"
     src.write_text("material env {\n output color(front: reflection(falloff: 0.3) + "
                    "transparency(ior: 1.4) + light(ambient))\n}\n")
@@ -298,8 +298,8 @@ def _constant_ramp_reached(m: Material, label: str, side: str, ctx) -> bool:
     compares part of the way in float32 and can pick another segment when
     positions collapse in float32 (a difference between evaluator and
     folder, reported; -O1 folds such ramps away)."""
-    from matc.evaluate import needed, output_root, reads
-    from matc.ir import Ramp
+    from matc.runtime.evaluate import needed, output_root, reads
+    from matc.ir.fragments import Ramp
     from matc.diagnostics import MatcError
     try:
         order = needed(m, output_root(m, label, side), ctx)
@@ -322,7 +322,7 @@ def check_random_graph(m: Material, seed: int):
     or refuses it with the same diagnostic codes (bench/fuzz_glsl.py runs this
     many more times)."""
     from matc.diagnostics import MatcError
-    from matc.gl_engine import evaluate_gl
+    from matc.runtime.gl_engine import evaluate_gl
     pts, n = _extreme_points(60, seed)
     rng = np.random.default_rng(seed)
     for l in _layer_names(m):
@@ -359,7 +359,7 @@ def test_random_graphs_on_gl_match_evaluator(m, seed):
                          ids=lambda p: p.stem)
 def test_bake_engine_gl_matches_numpy(path):
     require_gl()
-    from matc.bake import BakeSettings, bake_array
+    from matc.runtime.bake import BakeSettings, bake_array
     (m,) = _stdlib(path).materials
     for samples in (1, 4):
         s = BakeSettings(width=40, height=30, samples=samples)
@@ -369,7 +369,7 @@ def test_bake_engine_gl_matches_numpy(path):
 
 
 def test_bake_engine_gl_refuses_float64():
-    from matc.bake import BakeSettings, bake_array
+    from matc.runtime.bake import BakeSettings, bake_array
     from matc.diagnostics import MatcError
     (m,) = _stdlib(STDLIB[0]).materials
     with pytest.raises(MatcError) as e:
@@ -396,7 +396,7 @@ def test_non_finite_classes_where_glsl_keeps_them(tmp_path, images):
     the inputs come out of ramps, clamps, noise, textures, division and
     subtraction with the evaluator's class (NaN, +inf, -inf) exactly."""
     require_gl()
-    from matc.gl_engine import evaluate_gl
+    from matc.runtime.gl_engine import evaluate_gl
     src = tmp_path / "carry.mat"
     src.write_text(CARRY)
     (m,) = _stdlib(src).materials
@@ -453,7 +453,7 @@ def _vertex_shader(version: str, inputs) -> str:
 @pytest.mark.parametrize("name", ["marble", "glass", "toon"])
 def test_fragment_form_draws_the_evaluator_values(name, version):
     require_gl()
-    from matc.gl_engine import _records, gl_context
+    from matc.runtime.gl_engine import _records, gl_context
     program = _stdlib(ROOT / "stdlib_materials" / f"{name}.mat")
     (m,) = program.materials
     ctx = BakeContext()
@@ -499,13 +499,13 @@ def test_fragment_form_draws_the_evaluator_values(name, version):
 
 @pytest.mark.parametrize("kind", [0, 1, 2, 3])
 def test_noise_matches_noise_module_everywhere(kind):
-    """The four noise types against matc.noise in float32, at coordinates of
+    """The four noise types against matc.semantics.noise in float32, at coordinates of
     every sign and magnitude (the lattice wraps, the cell index of negative
     coordinates, 1e7 and beyond where float32 has no fraction left)."""
     require_gl()
-    from matc.gl_engine import evaluate_gl
-    from matc.ir import Noise, NoiseType, Output, View
-    from matc.noise import noise_value
+    from matc.runtime.gl_engine import evaluate_gl
+    from matc.ir.fragments import Noise, NoiseType, Output, View
+    from matc.semantics.noise import noise_value
     rng = np.random.default_rng(kind)
     n = 20000
     pts3 = np.concatenate([rng.uniform(-300, 300, (n, 3)), rng.uniform(-1e8, 1e8, (n // 4, 3)),

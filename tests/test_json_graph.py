@@ -14,8 +14,8 @@ from hypothesis import strategies as st
 from matc.backends import json_graph
 from matc.backends.json_graph import from_json, schema, schema_text, to_json
 from matc.backends.wire import EncodeError, encode_program, wire_ids
-from matc.backends.wire_decode import decode_stream
-from matc.ir import (Alternative, Blender, Color, Light, Material, NO_NODE, Noise,
+from matc.readers.wire import decode_stream
+from matc.ir.fragments import (Alternative, Blender, Color, Light, Material, NO_NODE, Noise,
                      Output, Program, Span, Texture, View, fragment_key, remap_refs)
 from strategies import materials, programs
 from test_wire import golden_programs

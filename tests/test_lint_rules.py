@@ -4,9 +4,9 @@ from __future__ import annotations
 import pytest
 
 from matc.diagnostics import CODES, Severity
-from matc.ir import (Alternative, Binding, Blender, BlendType, Clamp, Color, Geometry, Light, LightType,
+from matc.ir.fragments import (Alternative, Binding, Blender, BlendType, Clamp, Color, Geometry, Light, LightType,
                      Material, Noise, Output, Span, Texture, View)
-from matc.lint_rules import closest_name, edit_distance, lint_material
+from matc.passes.lint import closest_name, edit_distance, lint_material
 
 
 def span(line):
@@ -166,8 +166,8 @@ def test_lint_tolerates_graphs_the_validator_rejects():
 
 from hypothesis import given, settings, strategies as st  # noqa: E402
 
-from matc.ir import FRAGMENT_CLASSES, FragmentType, ref_fields  # noqa: E402
-from matc.irprint import format_material  # noqa: E402
+from matc.ir.fragments import FRAGMENT_CLASSES, FragmentType, ref_fields  # noqa: E402
+from matc.ir.printer import format_material  # noqa: E402
 from matc.passes import (detect_cycles, fold_constants, merge_identical, prune_dead,  # noqa: E402
                          validate)
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import click
 import pytest
 
-from matc import ir
+from matc.ir import fragments as ir
 from matc.cli import COMMANDS, cli
 from matc.diagnostics import CODES
 from matc.frontend.builtins import BUILTINS, ENUM_WORDS, OUTPUT_PARAMS

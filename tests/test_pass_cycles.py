@@ -7,7 +7,7 @@ from pathlib import Path
 
 from hypothesis import given, settings, strategies as st
 
-from matc.ir import Blender, BlendType, Clamp, Color, Material, Output, Span
+from matc.ir.fragments import Blender, BlendType, Clamp, Color, Material, Output, Span
 from matc.passes import detect_cycles
 from matc.passes.cycles import strongly_connected, successors, topological_order
 

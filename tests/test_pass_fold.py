@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from matc import ir
-from matc.ir import (Alternative, Binding, Blender, BlendType, Clamp, Color, Geometry, Material, Matrix,
+from matc.ir import fragments as ir
+from matc.ir.fragments import (Alternative, Binding, Blender, BlendType, Clamp, Color, Geometry, Material, Matrix,
                      Noise, Output, Ramp, RampPoint, RampType, Span, View)
-from matc.irprint import format_material
+from matc.ir.printer import format_material
 from matc.passes import fold_constants, prune_dead, run_pipeline
 from matc.passes.fold import fold_constants_counted
 

@@ -5,8 +5,8 @@ import math
 import os
 from pathlib import Path
 
-from matc.ir import (Binding, Blender, BlendType, Clamp, Color, Geometry, Material, Output, Span, View)
-from matc.irprint import format_material
+from matc.ir.fragments import (Binding, Blender, BlendType, Clamp, Color, Geometry, Material, Output, Span, View)
+from matc.ir.printer import format_material
 from matc.passes import merge_identical
 from matc.passes.merge import equivalence_classes
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from matc.ir import Binding, Blender, BlendType, Clamp, Color, Geometry, Material, Output, Span, View
-from matc.irprint import format_material
+from matc.ir.fragments import Binding, Blender, BlendType, Clamp, Color, Geometry, Material, Output, Span, View
+from matc.ir.printer import format_material
 from matc.passes import prune_dead
 from matc.passes.prune import live, reachable
 

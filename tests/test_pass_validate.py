@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from matc import ir
+from matc.ir import fragments as ir
 from matc.diagnostics import CODES, Severity
-from matc.ir import (Alternative, Blender, BlendType, Clamp, Color, Geometry, Light, LightType,
+from matc.ir.fragments import (Alternative, Blender, BlendType, Clamp, Color, Geometry, Light, LightType,
                      Material, Matrix, Noise, Output, Ramp, RampPoint, Reflection, Span,
                      Texture, Transparency, Volume)
 from matc.passes import validate

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from matc import preview as pv
+from matc.runtime import preview as pv
 from matc.compiler import compile_paths
-from matc.context import BakeContext, Environment, LightSource
+from matc.runtime.context import BakeContext, Environment, LightSource
 from matc.diagnostics import MatcError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -79,7 +79,7 @@ def test_surface_points_are_on_the_unit_sphere_with_outward_front_normals():
 
 
 def test_clear_transparency_sees_the_checker_straight_through():
-    from matc.ir import Transparency
+    from matc.ir.fragments import Transparency
     frag = Transparency(normal_falloff=0.0, refraction_index=1.0)
     x = np.array([0.1, -0.3, 0.6, -0.05])
     y = np.array([0.2, 0.4, -0.1, -0.7])
@@ -89,7 +89,7 @@ def test_clear_transparency_sees_the_checker_straight_through():
 
 
 def test_refraction_bends_and_falloff_blurs_towards_the_mean():
-    from matc.ir import Transparency
+    from matc.ir.fragments import Transparency
     x, y = np.linspace(-0.9, 0.9, 41), np.full(41, 0.05)
     pts = pv.surface_points(x, y, "front", np.float64)
     clear = pv.behind(Transparency(refraction_index=1.0), pts)

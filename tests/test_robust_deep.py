@@ -72,7 +72,7 @@ CONSTRUCTS = {
         f"    x{i} = x{i - 1} * x{i - 1}\n" for i in range(1, n + 1))),
 }
 
-# Deep enough that any walk still recursing in Python outside matc.deep's big
+# Deep enough that any walk still recursing in Python outside matc.system.deep's big
 # stack (the default limit is 1000 frames) fails; small enough to stay quick.
 DEPTH = 1500
 

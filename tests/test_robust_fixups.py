@@ -516,7 +516,7 @@ def test_a_complete_shader_of_an_input_with_two_materials_of_one_name(form):
     # shader draws the first (fuzz seed 100, json #7397: ValueError).
     from matc.backends.glsl import emit_glsl
     from matc.frontend.loader import load_source
-    from matc.ir import Program
+    from matc.ir.fragments import Program
     m = load_source("material m { output color(front: rgb(1, 0.5, 0.25)) }", "m.mat").materials[0]
     res = emit_glsl(Program((m, m)), form=form)
     assert "void main" in res.source

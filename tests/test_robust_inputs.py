@@ -12,9 +12,11 @@ from pathlib import Path
 
 import pytest
 
-from matc import inputs, limits
+from matc import limits
+
+from matc.system import inputs
 from matc.compiler import lint_paths
-from matc.inputs import ReadError, read_file
+from matc.system.inputs import ReadError, read_file
 
 ROOT = Path(__file__).resolve().parent.parent
 COMMANDS = ["lint", "compile", "fmt", "import"]
@@ -119,7 +121,7 @@ def test_scene_and_bitmap_files_must_be_regular(tmp_path):
     r = matc("lint", "--scene", fifo, src)
     assert r.returncode == 2 and b"[E702]" in r.stdout and b"FIFO" in r.stdout
     from matc.diagnostics import MatcError
-    from matc.evaluate import load_image
+    from matc.runtime.evaluate import load_image
     with pytest.raises(MatcError) as e:
         load_image(str(fifo))
     assert "not a regular file" in str(e.value)

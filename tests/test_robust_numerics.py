@@ -30,12 +30,12 @@ from matc import limits
 from matc.backends.glsl import emit_glsl
 from matc.backends.wire import EncodeError, encode_material
 from matc.cli import cli
-from matc.context import BakeContext
-from matc.evaluate import evaluate
-from matc.ir import (Blender, BlendType, Clamp, Color, Geometry, Material, Matrix, Output, Program,
+from matc.runtime.context import BakeContext
+from matc.runtime.evaluate import evaluate
+from matc.ir.fragments import (Blender, BlendType, Clamp, Color, Geometry, Material, Matrix, Output, Program,
                      Ramp, RampChannel, RampPoint, RampType)
 from matc.passes import run_pipeline, validate
-from matc.semantics import constant_value
+from matc.semantics.rules import constant_value
 
 ROOT = Path(__file__).resolve().parent.parent
 INF, NAN = math.inf, math.nan
@@ -70,7 +70,7 @@ def _same_at_o0_and_optimised(frags, values=SURFACE_VALUES, glsl=False):
     optimised = evaluate(opt, points=pts, context=ctx, dtype=np.float32)
     np.testing.assert_array_equal(f32_bits(at_o0), f32_bits(optimised))
     if glsl:
-        from matc.gl_engine import evaluate_gl
+        from matc.runtime.gl_engine import evaluate_gl
         np.testing.assert_array_equal(f32_bits(evaluate_gl(m, points=pts, context=ctx)),
                                       f32_bits(evaluate_gl(opt, points=pts, context=ctx)))
     return optimised
@@ -185,7 +185,7 @@ def _division(a_const=None, b_const=None):
 
 
 def _gl_equals_evaluator(m, pts):
-    from matc.gl_engine import evaluate_gl
+    from matc.runtime.gl_engine import evaluate_gl
     ref = evaluate(m, points=pts, dtype=np.float32)
     got = evaluate_gl(m, points=pts)
     bad = np.argwhere(f32_bits(got) != f32_bits(ref))
@@ -272,7 +272,7 @@ def test_ramps_with_an_infinite_start_are_defined_for_api_callers():
 @pytest.mark.parametrize("rtype", [RampType.LINEAR, RampType.SMOOTH, RampType.SQUARE])
 def test_ramps_with_non_finite_values_on_gl(rtype):
     require_gl()
-    from matc.gl_engine import evaluate_gl
+    from matc.runtime.gl_engine import evaluate_gl
     for points, x, want in RAMP_CASES:
         want = want[_BY_TYPE[rtype]] if isinstance(want, tuple) else want
         m = Material("m", {1: Geometry("k", "k", "k"), 2: _ramp(points, rtype), 9: Output("color", 2)})
@@ -380,7 +380,7 @@ _BOUNDED = """
 import resource, sys
 resource.setrlimit(resource.RLIMIT_AS, ({limit}, {limit}))
 from matc.compiler import compile_paths
-from matc.bake import BakeSettings, bake_to_file
+from matc.runtime.bake import BakeSettings, bake_to_file
 m = compile_paths([sys.argv[1]]).program.materials[0]
 class Enough(Exception):
     pass
@@ -411,7 +411,7 @@ def test_largest_accepted_bakes_start_in_bounded_memory(mat_file, tmp_path):
 
 def test_sample_offsets_refuses_what_isqrt_cannot_take():
     from matc.diagnostics import MatcError
-    from matc.evaluate import sample_offsets
+    from matc.runtime.evaluate import sample_offsets
     for n in (-4, 0, 2, limits.MAX_SAMPLES + 1, 10 ** 12, 33 * 33):
         with pytest.raises(MatcError) as e:
             sample_offsets(n)

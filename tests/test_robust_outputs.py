@@ -281,7 +281,7 @@ def test_directories_block_devices_and_sockets_are_refused(tmp_path, red):
         assert stat.S_ISBLK(os.lstat(block).st_mode) and stat.S_ISSOCK(os.lstat(sock_path).st_mode)
     finally:
         sock.close()
-    from matc.atomic import write_atomic
+    from matc.system.atomic import write_atomic
     from matc.diagnostics import MatcError
     with pytest.raises(MatcError, match="directory"):
         write_atomic(str(tmp_path), b"x")
@@ -292,7 +292,7 @@ def test_directories_block_devices_and_sockets_are_refused(tmp_path, red):
 
 
 def test_the_temporary_file_is_ascii_obviously_matcs_and_removed_on_an_exception(tmp_path):
-    from matc.atomic import atomic_path
+    from matc.system.atomic import atomic_path
     target = tmp_path / "r\udcffsum\u00e9.exr"
     seen = []
     with pytest.raises(RuntimeError):
@@ -307,7 +307,7 @@ def test_the_temporary_file_is_ascii_obviously_matcs_and_removed_on_an_exception
 
 
 def test_leftovers_of_dead_or_stale_runs_are_cleaned_and_live_ones_kept(tmp_path):
-    from matc.atomic import clean_leftovers, temp_prefix
+    from matc.system.atomic import clean_leftovers, temp_prefix
     from matc.limits import STALE_TEMP_SECONDS
     target = tmp_path / "out.exr"
     prefix = temp_prefix(target)

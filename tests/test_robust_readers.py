@@ -21,14 +21,14 @@ import pytest
 from click.testing import CliRunner
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from matc import ir
+from matc.ir import fragments as ir
 from matc.backends.json_graph import SCHEMA_PATH, from_json
 from matc.backends.wire import CMD_NODE_CREATE, fragment_create
-from matc.backends.wire_decode import decode_stream
+from matc.readers.wire import decode_stream
 from matc.cli import cli
-from matc.decompile import decompile
+from matc.backends.decompile import decompile
 from matc.frontend.loader import load_source
-from matc.frontend.vml import load_vml_scene
+from matc.readers.vml import load_vml_scene
 from matc.limits import MAX_BITMAP_TEXELS, MAX_VML_BITMAP_VALUES
 from matc.passes.validate import validate
 

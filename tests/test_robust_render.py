@@ -14,7 +14,9 @@ from pathlib import Path
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from matc import ir, limits, report
+from matc import limits, report
+
+from matc.ir import fragments as ir
 from matc.diagnostics import Note, diag
 from matc.report import FORMATS, format_github, format_text, remember_source
 

@@ -89,7 +89,7 @@ def test_a_sigkill_leftover_is_obviously_matcs_and_the_next_run_removes_it(tmp_p
 
 @POSIX
 def test_in_process_a_signal_becomes_interrupted_and_the_handlers_come_back(tmp_path):
-    from matc.atomic import Interrupted, atomic_path
+    from matc.system.atomic import Interrupted, atomic_path
     before = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGHUP)}
     with pytest.raises(Interrupted) as caught:
         with atomic_path(str(tmp_path / "o.bin")) as tmp:
@@ -102,7 +102,7 @@ def test_in_process_a_signal_becomes_interrupted_and_the_handlers_come_back(tmp_
 
 
 def test_writing_from_another_thread_installs_no_handlers(tmp_path):
-    from matc.atomic import write_atomic
+    from matc.system.atomic import write_atomic
     errors = []
 
     def work():
@@ -119,7 +119,7 @@ def test_writing_from_another_thread_installs_no_handlers(tmp_path):
 
 @POSIX
 def test_an_ignored_signal_stays_ignored_during_a_write(tmp_path):
-    from matc.atomic import write_atomic
+    from matc.system.atomic import write_atomic
     old = signal.signal(signal.SIGHUP, signal.SIG_IGN)     # as under nohup
     try:
         write_atomic(str(tmp_path / "o.bin"), b"data")

@@ -11,8 +11,8 @@ from matc.cli import cli
 from matc.compiler import compile_paths, lint_paths
 from matc.diagnostics import MatcError
 from matc.frontend.loader import load_source
-from matc.ir import Alternative, Color, Material, Output, Texture
-from matc.scene import apply_scene, load_scene, parse_scene
+from matc.ir.fragments import Alternative, Color, Material, Output, Texture
+from matc.readers.scene import apply_scene, load_scene, parse_scene
 
 SRC = '''material m {
   g = geometry("map_u", "map_v")

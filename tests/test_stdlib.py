@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from matc import ir
+from matc.ir import fragments as ir
 from matc.compiler import compile_paths, emit, lint_paths
 from matc.frontend.loader import stdlib_dirs
 
@@ -60,7 +60,7 @@ def test_compiles_to_bytes_and_json(path, programs):
 
 @pytest.mark.parametrize("path", MATERIAL_FILES, ids=_ids(MATERIAL_FILES))
 def test_bytes_decode_back_to_the_same_graph(path, programs):
-    from matc.backends.wire_decode import decode_stream
+    from matc.readers.wire import decode_stream
 
     program = programs[path.name]
     res = decode_stream(emit(program, "bytes"), source=path.name)

@@ -9,11 +9,11 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from matc import ir
+from matc.ir import fragments as ir
 from matc.compiler import lint_paths
-from matc.decompile import decompile, same_graph
+from matc.backends.decompile import decompile, same_graph
 from matc.frontend.loader import load_source
-from matc.frontend.vml import load_vml, load_vml_scene, read_real
+from matc.readers.vml import load_vml, load_vml_scene, read_real
 
 SAMPLES = Path(__file__).resolve().parents[2] / "shared" / "vml"
 SAMPLE_FILES = sorted(SAMPLES.glob("*.vml")) if SAMPLES.is_dir() else []

@@ -12,7 +12,7 @@ from matc.backends.wire import (Command, EncodeError, check_material, encode_mat
                                 encode_program, format_commands, material_commands,
                                 ordered_fragments, pack_real64, program_commands, wire_ids)
 from matc.diagnostics import MatcError
-from matc.ir import (IDENTITY16, NO_NODE, Alternative, Animation, Blender, BlendType, Clamp,
+from matc.ir.fragments import (IDENTITY16, NO_NODE, Alternative, Animation, Blender, BlendType, Clamp,
                      Color, Geometry, Light, LightType, Material, Matrix, Noise, NoiseType,
                      Output, Program, Ramp, RampChannel, RampPoint, RampType, Reflection, Span,
                      Texture, Transparency, View, Volume)
@@ -423,6 +423,6 @@ def test_color_for_node_5_fragment_0_by_hand():
 
 def test_fragment_create_links_are_wire_ids():
     from matc.backends.wire import fragment_create
-    from matc.ir import Blender, BlendType
+    from matc.ir.fragments import Blender, BlendType
     got = fragment_create(1, 3, Blender(BlendType.ADD, 0, 1, None))
     assert got == h("44 00000001 0003 09 | 01 | 0000 | 0001 | ffff")

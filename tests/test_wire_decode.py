@@ -13,9 +13,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from matc.backends.wire import encode_material, encode_program, wire_ids
-from matc.backends.wire_decode import DecodeResult, decode_stream
+from matc.readers.wire import DecodeResult, decode_stream
 from matc.diagnostics import Severity
-from matc.ir import Color, Material, Output, Span, View, fragment_key, remap_refs
+from matc.ir.fragments import Color, Material, Output, Span, View, fragment_key, remap_refs
 from strategies import materials, programs
 from test_wire import golden_programs
 

@@ -2,7 +2,7 @@
 GLSL function, plus the helpers it needs (emitted once) and a documented
 interface (``MatcSurface`` and the scene uniforms), also as JSON.
 
-What a fragment computes is defined by ``matc.semantics`` and the evaluator;
+What a fragment computes is defined by ``matc.semantics.rules`` and the evaluator;
 this module only writes the same arithmetic down in GLSL, in the same order,
 so that a float32 GPU gets the float32 evaluator's answer:
 
@@ -28,12 +28,12 @@ import re
 import struct
 from typing import Callable, NamedTuple, Optional
 
-from ..diagnostics import MatcError, diag
-from ..display import display
-from ..ir import (Blender, BlendType, Clamp, Color, Fragment, FragmentType, Material, Matrix,
+from matc.diagnostics import MatcError, diag
+from matc.display import display
+from matc.ir.fragments import (Blender, BlendType, Clamp, Color, Fragment, FragmentType, Material, Matrix,
                   Output, Program, Ramp, RampType, refs)
-from ..passes.fold import known_constants
-from ..semantics import BLEND_OPS, CLAMP_GLSL, matrix_rows
+from matc.passes.fold import known_constants
+from matc.semantics.rules import BLEND_OPS, CLAMP_GLSL, matrix_rows
 
 VERSIONS = ("330", "450")
 FORMS = ("functions", "fragment", "compute", "points")
@@ -531,7 +531,7 @@ def emit_glsl(program: Program, *, version: str = "450", form: str = "functions"
     complete compute shader baking ``material``'s ``output``/``side`` into an
     rgba32f image) or ``points`` (a compute shader over a buffer of surfaces);
     the last two need GLSL 4.30.  ``material`` defaults to the first that has
-    the output.  ``context`` (a matc.context.BakeContext, default the default
+    the output.  ``context`` (a matc.runtime.context.BakeContext, default the default
     one) gives the uniforms' initial values, the compute form's layer sources
     and which path each alternative takes; ``alternative`` ("a" or "b")
     overrides its choice for every alternative.  Raises MatcError (E901) for
@@ -608,7 +608,7 @@ def _fragment_main(version, members, functions, output):
 
 def _points_main(members, functions):
     """Compute shader over a buffer of surfaces: the evaluator's contract (values
-    at given points), used by matc.gl_engine and usable by any engine."""
+    at given points), used by matc.runtime.gl_engine and usable by any engine."""
     floats = [(n, 3 if t == "vec3" else 1) for n, t, _ in members]
     stride = sum(k for _, k in floats)
     reads, off = [], 0
@@ -658,7 +658,7 @@ def bake_directions(context, side: str):
     """(normal, eye, view) of the bake plane, as evaluate.plane_points computes
     them (float64, then float32 in the shader): on the back side the plane is
     seen from behind, so normal and eye are flipped."""
-    from ..context import eye_frame, normalize
+    from matc.runtime.context import eye_frame, normalize
     normal = normalize(context.normal, "normal")
     eye = normalize(context.view, "view direction")
     if side == "back":
@@ -721,7 +721,7 @@ void main()
 
 
 def _assemble(version, form, functions, needs, output, side, source_name, context) -> GlslResult:
-    from .. import __version__
+    from matc import __version__
     members = _surface_members(needs)
     parts = []
     complete = form != "functions"
@@ -812,21 +812,21 @@ INTERFACE_SCHEMA = {
 }
 
 def interface_json(result: GlslResult) -> str:
-    from ..display import json_safe
+    from matc.display import json_safe
     return json_safe(json.dumps(result.interface, indent=2, sort_keys=False)) + "\n"
 
 
 # --------------------------------------------------------------------------- noise
 
 def _noise_constants() -> dict:
-    """The noise tables of matc/noise.py, read from its source: that module is
+    """The noise tables of matc/semantics/noise.py, read from its source: that module is
     the one definition, but importing it loads numpy, which ``matc compile``
     must not.  Only module-level assignments of literals (and arithmetic on
     them) are read."""
     import ast
     from pathlib import Path
 
-    tree = ast.parse((Path(__file__).resolve().parent.parent / "noise.py").read_text("utf-8"))
+    tree = ast.parse((Path(__file__).resolve().parent.parent / "semantics" / "noise.py").read_text("utf-8"))
     env: dict = {}
 
     def value(node):
@@ -865,7 +865,7 @@ def _noise_helpers() -> dict[str, Helper]:
     js = float_literal(k["POINT_JITTER_SCALE"])
     vs = float_literal(k["POINT_VALUE_SCALE"])
     common = (
-        "// Noise tables: matc/noise.py (Perlin's improved-noise permutation and gradients).\n"
+        "// Noise tables: matc/semantics/noise.py (Perlin's improved-noise permutation and gradients).\n"
         + _int_array("matc_perm", k["PERM"]) + _int_array("matc_grad", grads) + f"""
 // fmod(x, {period}), in (-{period}, {period}), exactly, as noise.wrap: for a power of
 // two it is x - {period} * trunc(x / {period}), every step exact (GLSL's mod() is not
@@ -1245,9 +1245,9 @@ BITMAP_COMPONENTS = {"color_r": 0, "r": 0, "color_g": 1, "g": 1, "color_b": 2, "
 
 
 def _scene(context):
-    """The context the uniforms' defaults come from (matc.context, numpy-free)."""
+    """The context the uniforms' defaults come from (matc.runtime.context, numpy-free)."""
     if context is None:
-        from ..context import BakeContext
+        from matc.runtime.context import BakeContext
         context = BakeContext()
     return context
 
@@ -1287,7 +1287,7 @@ def _uniform(e: _Emit, name: str, gtype: str, meaning: str, value=None, array: i
     """Declare a uniform once.  ``value``: its value under the context the code
     is emitted for (a Python number, triple, or list of them for an array),
     written as the initialiser and kept in the interface, where an engine (and
-    matc.gl_engine) reads what to set."""
+    matc.runtime.gl_engine) reads what to set."""
     if name not in e.needs.uniforms:
         decl = f"uniform {gtype} {name}" + (f"[{array}]" if array else "")
         if value is not None:
@@ -1305,7 +1305,7 @@ def _uniform(e: _Emit, name: str, gtype: str, meaning: str, value=None, array: i
 
 
 def _lights_uniforms(e: _Emit):
-    from ..context import normalize
+    from matc.runtime.context import normalize
     ctx = _scene(e.context)
     if len(ctx.lights) > MAX_LIGHTS:
         raise _usage(f"the GLSL interface holds {MAX_LIGHTS} lights; the context has {len(ctx.lights)}")
@@ -1341,7 +1341,7 @@ def _env_uniforms(e: _Emit, image: bool):
         _uniform(e, "matc_env_image", "sampler2D", "equirectangular environment: RGBA (grey as R = G = B), "
                  "row 0 (the top, +z) at texel row 0; any filter and wrap (texels are fetched)")
     _uniform(e, "matc_env_irradiance", "vec3", "image environment: its cosine-weighted mean (the "
-             "ambient light it gives; matc.evaluate computes it)", (0.0, 0.0, 0.0))
+             "ambient light it gives; matc.runtime.evaluate computes it)", (0.0, 0.0, 0.0))
 
 
 def _irradiance(e: _Emit, normal: str, falloff: str) -> str:
@@ -1362,7 +1362,7 @@ def _falloff(frag) -> float:
 
 
 def _light(e: _Emit, f) -> str:
-    from ..ir import LightType as T
+    from matc.ir.fragments import LightType as T
     k = f.type
     direct = k in (T.DIRECT, T.DIRECT_AND_AMBIENT, T.BACK_DIRECT, T.BACK_DIRECT_AND_AMBIENT)
     ambient = k in (T.AMBIENT, T.DIRECT_AND_AMBIENT, T.BACK_AMBIENT, T.BACK_DIRECT_AND_AMBIENT)

@@ -43,11 +43,11 @@ from dataclasses import dataclass
 from enum import IntEnum
 from typing import Iterable, Optional
 
-from ..diagnostics import Diagnostic, MatcError, diag
-from ..ir import (BOOL, ENUM, MATRIX16, MAX_FRAGMENTS, NAME, NAME_MAX_BYTES, NODE,
+from matc.diagnostics import Diagnostic, MatcError, diag
+from matc.ir.fragments import (BOOL, ENUM, MATRIX16, MAX_FRAGMENTS, NAME, NAME_MAX_BYTES, NODE,
                   RAMP_MAX_POINTS, RAMP_POINTS, REAL, REF, Fragment, Material, Program,
                   RampPoint, Span, refs, wire_fields)
-from ..passes.validate import ramp_position_problem
+from matc.passes.validate import ramp_position_problem
 
 CMD_NODE_CREATE = 10
 CMD_FRAGMENT_CREATE = 68

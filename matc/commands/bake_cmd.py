@@ -5,13 +5,13 @@ import sys
 
 import click
 
-from .. import api
-from .. import engines as _engines
-from ..diagnostics import Severity
-from ..display import display
-from ..limits import MAX_SAMPLES
-from .common import show
-from .options import FINITE, INPUT_KINDS, color_option, input_kind
+from matc import api
+from matc.runtime import engines as _engines
+from matc.diagnostics import Severity
+from matc.display import display
+from matc.limits import MAX_SAMPLES
+from matc.commands.common import show
+from matc.commands.options import FINITE, INPUT_KINDS, color_option, input_kind
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -91,7 +91,7 @@ def command(file, out, material, label, side, size, samples, precision, fmt, eng
     Exit status: 0 baked, 1 the material has errors or reads what the context
     lacks, 2 usage or I/O trouble.  No partial file is ever left behind.
     """
-    from ..bake import BakeSettings
+    from matc.runtime.bake import BakeSettings
     width, height = _size(size)
     settings = BakeSettings(output=label, side=side, width=width, height=height, samples=samples,
                             precision=precision, format=fmt, engine=engine, shrink_constant=shrink_constant)

@@ -6,10 +6,10 @@ import sys
 
 import click
 
-from .. import api
-from ..limits import MAX_IMAGE_SIDE, MAX_SAMPLES
-from .common import show
-from .options import INPUT_KINDS, color_option, context_options, input_kind
+from matc import api
+from matc.limits import MAX_IMAGE_SIDE, MAX_SAMPLES
+from matc.commands.common import show
+from matc.commands.options import INPUT_KINDS, color_option, context_options, input_kind
 
 
 def _ints(text: str, what: str, top: int) -> list[int]:
@@ -80,10 +80,10 @@ def command(file, material, label, side, sizes, samples_, precisions, repeat, me
     show(res.diagnostics, color)
     if res.bench is None:
         raise SystemExit(res.exit_status())
-    from ..benchmark import format_table, to_json
+    from matc.runtime.benchmark import format_table, to_json
     name = None if file == "-" else file
     if as_json:
-        from ..display import json_safe
+        from matc.display import json_safe
         click.echo(json_safe(json.dumps(to_json(res.bench, name), indent=2, allow_nan=False)))
     else:
         click.echo(format_table(res.bench, name), nl=False)

@@ -6,8 +6,8 @@ import sys
 
 import click
 
-from ..diagnostics import Diagnostic, Severity
-from ..report import format_text
+from matc.diagnostics import Diagnostic, Severity
+from matc.report import format_text
 
 
 def use_color(choice: str, stream) -> bool:
@@ -28,7 +28,7 @@ def show(diags: list[Diagnostic], color: str = "auto", min_level: Severity = Sev
 def guard_outputs(outputs, inputs) -> None:
     """Refuse (E900, before any work) an output that is an input of this run or
     another output; ``inputs`` may hold "-" and None (skipped)."""
-    from ..atomic import guard_outputs as guard
+    from matc.system.atomic import guard_outputs as guard
     guard(outputs, inputs)
 
 
@@ -42,15 +42,15 @@ def write_file(path: str, data: bytes | str, *, in_place: bool = False) -> None:
     """To the file ``path`` (never standard output), atomically; ``in_place``:
     rewrite an input (matc fmt), keeping its mode, owner and group, and a
     symlink a symlink.  E900 as write_output."""
-    from ..atomic import write_atomic
+    from matc.system.atomic import write_atomic
     write_atomic(path, encode_text(data) if isinstance(data, str) else data, in_place=in_place)
 
 
 def write_output(out: str | None, data: bytes | str, binary: bool = False) -> None:
-    """To ``out`` (see matc.atomic: atomically for a regular file, through for
+    """To ``out`` (see matc.system.atomic: atomically for a regular file, through for
     a device or FIFO), or to stdout when ``out`` is None or "-".  A failure is a
     MatcError E900 naming the file."""
-    from ..atomic import write_atomic
+    from matc.system.atomic import write_atomic
     if isinstance(data, str):
         data = encode_text(data)
     if out not in (None, "-"):
@@ -65,7 +65,7 @@ def write_output(out: str | None, data: bytes | str, binary: bool = False) -> No
     except BrokenPipeError:
         raise
     except OSError as e:
-        from .. import streams
-        from ..diagnostics import MatcError, diag
+        from matc.system import streams
+        from matc.diagnostics import MatcError, diag
         streams.silence_stdout()      # reported here, once: not again by the last flush
         raise MatcError([diag("E900", f"cannot write standard output: {e.strerror or e}")]) from e

@@ -3,10 +3,10 @@ from __future__ import annotations
 
 import click
 
-from .. import api
-from ..diagnostics import MatcError, Severity, exit_status
-from .common import guard_outputs, show, write_file, write_output
-from .options import INPUT_KINDS, color_option, input_kind
+from matc import api
+from matc.diagnostics import MatcError, Severity, exit_status
+from matc.commands.common import guard_outputs, show, write_file, write_output
+from matc.commands.options import INPUT_KINDS, color_option, input_kind
 
 TARGETS = ["bytes", "json"]
 

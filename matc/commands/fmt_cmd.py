@@ -6,11 +6,11 @@ import sys
 
 import click
 
-from .. import api
-from ..diagnostics import MatcError, exit_status
-from ..display import display_path
-from .common import show, write_file
-from .options import color_option
+from matc import api
+from matc.diagnostics import MatcError, exit_status
+from matc.display import display_path
+from matc.commands.common import show, write_file
+from matc.commands.options import color_option
 
 
 @click.command("fmt")

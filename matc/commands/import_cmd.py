@@ -5,11 +5,11 @@ from pathlib import Path
 
 import click
 
-from .. import api
-from ..display import display_path
-from ..inputs import source_name
-from .common import guard_outputs, show, write_output
-from .options import INPUT_KINDS, color_option, input_kind
+from matc import api
+from matc.display import display_path
+from matc.system.inputs import source_name
+from matc.commands.common import guard_outputs, show, write_output
+from matc.commands.options import INPUT_KINDS, color_option, input_kind
 
 
 @click.command("import")

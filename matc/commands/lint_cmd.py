@@ -5,11 +5,11 @@ import sys
 
 import click
 
-from .. import api
-from ..diagnostics import Severity
-from ..report import FORMATS
-from .common import guard_outputs, use_color, write_output
-from .options import INPUT_KINDS, color_option, input_kind
+from matc import api
+from matc.diagnostics import Severity
+from matc.report import FORMATS
+from matc.commands.common import guard_outputs, use_color, write_output
+from matc.commands.options import INPUT_KINDS, color_option, input_kind
 
 FAIL_ON = {"error": Severity.ERROR, "warning": Severity.WARNING, "note": Severity.NOTE, "never": None}
 

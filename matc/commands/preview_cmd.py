@@ -3,10 +3,10 @@ from __future__ import annotations
 
 import click
 
-from .. import api
-from ..limits import MAX_PREVIEW_SIZE, MAX_SAMPLES
-from .common import show
-from .options import INPUT_KINDS, color_option, context_options, input_kind
+from matc import api
+from matc.limits import MAX_PREVIEW_SIZE, MAX_SAMPLES
+from matc.commands.common import show
+from matc.commands.options import INPUT_KINDS, color_option, context_options, input_kind
 
 
 @click.command("preview")
@@ -34,7 +34,7 @@ def command(file, out, material, label, size, samples, precision, cutaway, alter
     Exit status: 0 written, 1 the material has errors or reads what the
     context lacks, 2 usage or I/O trouble.  No partial file is left behind.
     """
-    from ..preview import PreviewSettings
+    from matc.runtime.preview import PreviewSettings
     settings = PreviewSettings(size=size, samples=samples, output=label, precision=precision, cutaway=cutaway)
     options = api.ContextOptions(scene=scene, layers=layers, bitmaps=bitmaps, lights=lights, environment=environment,
                              time=time_, alternative=alternative)

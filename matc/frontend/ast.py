@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Optional, Union
 
-from ..ir import Span
+from matc.ir.fragments import Span
 
 
 def join(a: Span, b: Span) -> Span:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..ir import LightType, NoiseType, RampChannel, RampType
+from matc.ir.fragments import LightType, NoiseType, RampChannel, RampType
 
 REQUIRED = object()
 

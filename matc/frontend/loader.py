@@ -21,15 +21,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
-from ..diagnostics import Diagnostic, Note, dedupe, diag
-from ..display import display, display_path, unsafe
-from ..inputs import ReadError, decode_text, read_file
-from ..limits import MAX_IMPORT_NAME_CHARS, MAX_TEXT_BYTES
-from ..report import remember_source
-from . import ast as A
-from .builtins import BUILTINS
-from .lower import MaterialLowering, ModuleScope
-from .parser import parse
+from matc.diagnostics import Diagnostic, Note, dedupe, diag
+from matc.display import display, display_path, unsafe
+from matc.system.inputs import ReadError, decode_text, read_file
+from matc.limits import MAX_IMPORT_NAME_CHARS, MAX_TEXT_BYTES
+from matc.report import remember_source
+from matc.frontend import ast as A
+from matc.frontend.builtins import BUILTINS
+from matc.frontend.lower import MaterialLowering, ModuleScope
+from matc.frontend.parser import parse
 
 
 def import_path_dirs() -> list[Path]:
@@ -172,7 +172,7 @@ def _read_import(real: str, name: str) -> tuple[Optional[str], list[Diagnostic]]
         data = read_file(real, MAX_TEXT_BYTES)
     except ReadError as e:
         return None, [diag("E112", str(e))]
-    from ..atomic import note_input
+    from matc.system.atomic import note_input
     note_input(real)    # an imported file is an input of the run: never an output
     return decode_text(data, name)
 

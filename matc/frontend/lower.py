@@ -13,7 +13,7 @@ first time the body uses it, so ``fn sq(x) = x * x`` makes one fragment for x.
 
 Where a constant is required (clamp limits, ramp points, matrix entries, light
 falloff, ...), the expression is lowered into a scratch graph and evaluated
-with the shared fragment semantics (matc.semantics), so constants mean exactly
+with the shared fragment semantics (matc.semantics.rules), so constants mean exactly
 what the same expression would compute at run time.
 """
 from __future__ import annotations
@@ -23,12 +23,12 @@ import math
 from dataclasses import dataclass, field
 from typing import Optional
 
-from .. import ir
-from ..diagnostics import Note, diag
-from ..ir import Span
-from ..semantics import constant_value
-from . import ast as A
-from .builtins import (BLEND_SYMBOLS, BUILTINS, CONSTANT_NAMES, ENUM_WORDS, OUTPUT_PARAMS,
+from matc.ir import fragments as ir
+from matc.diagnostics import Note, diag
+from matc.ir.fragments import Span
+from matc.semantics.rules import constant_value
+from matc.frontend import ast as A
+from matc.frontend.builtins import (BLEND_SYMBOLS, BUILTINS, CONSTANT_NAMES, ENUM_WORDS, OUTPUT_PARAMS,
                        REQUIRED, Param)
 
 class _Fail(Exception):

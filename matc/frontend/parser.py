@@ -31,10 +31,10 @@ if "regex" not in sys.modules:
 from lark import Lark, Token, Transformer
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
 
-from ..diagnostics import Diagnostic, diag
-from ..ir import Span
-from ..limits import MAX_NESTING
-from . import ast as A
+from matc.diagnostics import Diagnostic, diag
+from matc.ir.fragments import Span
+from matc.limits import MAX_NESTING
+from matc.frontend import ast as A
 
 GRAMMAR_NAME = "matc.lark"
 

@@ -22,13 +22,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable, Literal, Optional
 
-from ..diagnostics import Diagnostic, has_errors
-from ..ir import Material
-from .cycles import detect_cycles
-from .fold import fold_constants
-from .merge import merge_identical
-from .prune import prune_dead
-from .validate import validate
+from matc.diagnostics import Diagnostic, has_errors
+from matc.ir.fragments import Material
+from matc.passes.cycles import detect_cycles
+from matc.passes.fold import fold_constants
+from matc.passes.merge import merge_identical
+from matc.passes.prune import prune_dead
+from matc.passes.validate import validate
 
 
 @dataclass(frozen=True)

@@ -8,9 +8,9 @@ from __future__ import annotations
 import dataclasses
 from collections import deque
 
-from ..diagnostics import Diagnostic, Note, diag
-from ..ir import Fragment, Material, ref_fields
-from ..irprint import describe
+from matc.diagnostics import Diagnostic, Note, diag
+from matc.ir.fragments import Fragment, Material, ref_fields
+from matc.ir.printer import describe
 
 # A cycle longer than this is named by its ends only, and gets this many notes at
 # most: a message that names 100k fragments helps nobody.

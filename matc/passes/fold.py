@@ -35,9 +35,9 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from ..ir import Blender, BlendType, Clamp, Color, Fragment, Material, Matrix, Output
-from ..semantics import RULES, SCALAR, clamp as clamp_value, constant_value, matrix_rows
-from .cycles import link_fields, relink, topological_order
+from matc.ir.fragments import Blender, BlendType, Clamp, Color, Fragment, Material, Matrix, Output
+from matc.semantics.rules import RULES, SCALAR, clamp as clamp_value, constant_value, matrix_rows
+from matc.passes.cycles import link_fields, relink, topological_order
 
 _ONE = (1.0, 1.0, 1.0)
 _IDENTITY_ROWS = (((0, 1.0),), ((1, 1.0),), ((2, 1.0),))

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from ..ir import REF, Fragment, Material, Output, fragment_key, wire_fields
-from .cycles import relink, topological_order
+from matc.ir.fragments import REF, Fragment, Material, Output, fragment_key, wire_fields
+from matc.passes.cycles import relink, topological_order
 
 
 _REF_SLOTS: dict[type, tuple[int, ...]] = {}

@@ -4,8 +4,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Iterable
 
-from ..ir import Material, Output
-from .cycles import links
+from matc.ir.fragments import Material, Output
+from matc.passes.cycles import links
 
 
 def reachable(material: Material, roots: Iterable[int]) -> set[int]:

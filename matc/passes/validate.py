@@ -26,12 +26,12 @@ import math
 from enum import IntEnum
 from typing import Optional
 
-from ..diagnostics import Diagnostic, diag
-from ..ir import (BOOL, ENUM, MATRIX16, MAX_FRAGMENTS, NAME, NAME_MAX_BYTES, NO_NODE, NODE,
+from matc.diagnostics import Diagnostic, diag
+from matc.ir.fragments import (BOOL, ENUM, MATRIX16, MAX_FRAGMENTS, NAME, NAME_MAX_BYTES, NO_NODE, NODE,
                   RAMP_MAX_POINTS, RAMP_POINTS, REAL, REF, Alternative, Blender, BlendType,
                   FRAGMENT_CLASSES, Fragment, Material, Output, RampPoint, Texture, wire_fields)
-from ..irprint import describe
-from .cycles import is_id
+from matc.ir.printer import describe
+from matc.passes.cycles import is_id
 
 _U32_MAX = 0xFFFFFFFF
 

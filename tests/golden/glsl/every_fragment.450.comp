@@ -212,7 +212,7 @@ vec3 matc_irradiance(vec3 n, float f)
 }
 
 
-// Noise tables: matc/noise.py (Perlin's improved-noise permutation and gradients).
+// Noise tables: matc/semantics/noise.py (Perlin's improved-noise permutation and gradients).
 const int matc_perm[256] = int[256](
     151, 160, 137, 91, 90, 15, 131, 13, 201, 95, 96, 53, 194, 233, 7, 225,
     140, 36, 103, 30, 69, 142, 8, 99, 37, 240, 21, 10, 23, 190, 6, 148,

@@ -15,10 +15,10 @@ import hashlib
 from dataclasses import dataclass, field
 from typing import Callable, Optional, Sequence
 
-from .atomic import guard_outputs
-from .compiler import compile_paths
-from .diagnostics import MatcError, Outcome, diag
-from .inputs import ReadError, Source, read_source, sniff, source_path
+from matc.system.atomic import guard_outputs
+from matc.compiler import compile_paths
+from matc.diagnostics import MatcError, Outcome, diag
+from matc.system.inputs import ReadError, Source, read_source, sniff, source_path
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,7 @@ class ContextOptions:
 class Baked(Outcome):
     diagnostics: list = field(default_factory=list)
     material: Optional[str] = None      # the material baked
-    result: Optional[object] = None     # matc.bake.BakeResult, when written to a file
+    result: Optional[object] = None     # matc.runtime.bake.BakeResult, when written to a file
     pixels: Optional[object] = None     # (height, width, channels) array, when baked to memory
 
 
@@ -60,7 +60,7 @@ class Previewed(Outcome):
 class Benched(Outcome):
     diagnostics: list = field(default_factory=list)
     material: Optional[str] = None
-    bench: Optional[object] = None      # matc.benchmark.Bench
+    bench: Optional[object] = None      # matc.runtime.benchmark.Bench
 
 
 # --------------------------------------------------------------------------- one material and its context
@@ -71,7 +71,7 @@ def _shown(source) -> str:
 
 
 def _scene(options: ContextOptions):
-    from .scene import load_scene
+    from matc.readers.scene import load_scene
     return load_scene(options.scene) if options.scene else None
 
 
@@ -96,7 +96,7 @@ def build_context(scene, options: ContextOptions, alternative: Optional[str] = N
     """The bake context ``options`` describe, on top of the scene's (MatcError
     E901 on bad specs).  ``base_bitmaps`` (a VML input's own bitmap nodes) sit
     under the scene's and the options'."""
-    from . import context as ctxmod
+    from matc.runtime import context as ctxmod
     ctx = scene.context() if scene else ctxmod.BakeContext()
     ch: dict = {}
     if options.layers:
@@ -135,8 +135,8 @@ def vml_bitmaps(source, input_format: Optional[str]) -> dict:
     name = _shown(source)
     if input_format is None and sniff(name, data) != "vml":
         return {}
-    from .evaluate import Image
-    from .frontend.vml import load_vml_scene
+    from matc.runtime.evaluate import Image
+    from matc.readers.vml import load_vml_scene
     out = {}
     for node, bm in sorted(load_vml_scene(data, name).bitmaps.items()):
         try:
@@ -169,18 +169,18 @@ def bake_texture(source, out: Optional[str] = None, *, settings=None, material: 
                  context: Optional[ContextOptions] = None, normal: Optional[str] = None,
                  view: Optional[str] = None, input_format: Optional[str] = None,
                  progress: Optional[Callable[[str, int, int], None]] = None) -> Baked:
-    """Bake ``source``'s material (matc.bake.BakeSettings ``settings``) over the
+    """Bake ``source``'s material (matc.runtime.bake.BakeSettings ``settings``) over the
     bake plane: to ``out`` (.exr or .png, atomically) or, when ``out`` is None,
     to ``Baked.pixels``.  ``normal`` and ``view`` are X,Y,Z specs of the
     plane's normal and the direction to the viewer.  ``progress(material,
     rows_done, rows_total)`` is called after each band of a file bake."""
-    from .bake import BakeSettings
+    from matc.runtime.bake import BakeSettings
     settings = settings or BakeSettings()
     options = context or ContextOptions()
     got = Baked()
     try:
         _guard(out, source, options)
-        from . import context as ctxmod
+        from matc.runtime import context as ctxmod
         sc = _scene(options)
         if sc is not None and options.alternative:
             # the options override the scene, also for the paths compile takes
@@ -197,8 +197,8 @@ def bake_texture(source, out: Optional[str] = None, *, settings=None, material: 
             ch["view"] = ctxmod.normalize(ctxmod.parse_numbers(view, 3, "--view"), "view direction")
         ctx = ctx.replace(**ch)
 
-        from .bake import bake_array, bake_to_file, check_settings, file_kind
-        from .evaluate import check_context
+        from matc.runtime.bake import bake_array, bake_to_file, check_settings, file_kind
+        from matc.runtime.evaluate import check_context
         check_settings(settings)
         if out is not None:
             file_kind(out)
@@ -219,9 +219,9 @@ def bake_texture(source, out: Optional[str] = None, *, settings=None, material: 
 def render_preview(source, out: Optional[str] = None, *, settings=None, material: Optional[str] = None,
                    context: Optional[ContextOptions] = None, input_format: Optional[str] = None) -> Previewed:
     """``source``'s material on a lit, cut-away sphere over a checker
-    (matc.preview.PreviewSettings ``settings``): written to ``out`` (.png or
+    (matc.runtime.preview.PreviewSettings ``settings``): written to ``out`` (.png or
     .exr) when given; the linear pixels in ``Previewed.pixels`` either way."""
-    from .preview import PreviewSettings, image_kind, preview_to_file, render
+    from matc.runtime.preview import PreviewSettings, image_kind, preview_to_file, render
     settings = settings or PreviewSettings()
     options = context or ContextOptions()
     got = Previewed()
@@ -247,7 +247,7 @@ def bench(source, *, material: Optional[str] = None, context: Optional[ContextOp
           **grid) -> Benched:
     """Bake ``source``'s material over a grid of settings and compare each
     bake with a float64, 64-sample reference: ``grid`` holds the keywords of
-    matc.benchmark.run_bench (output, side, sizes, samples, precisions,
+    matc.runtime.benchmark.run_bench (output, side, sizes, samples, precisions,
     repeat, memory; None keeps its default).  The grid chooses the paths of
     alternatives, so ``context.alternative`` is not used.  ``progress(material,
     text)`` is told what runs next."""
@@ -261,8 +261,8 @@ def bench(source, *, material: Optional[str] = None, context: Optional[ContextOp
             return got
         got.material = mat.name
         ctx = build_context(sc, options, base_bitmaps=vml_bitmaps(source, input_format))
-        from .benchmark import run_bench
-        from .evaluate import check_context
+        from matc.runtime.benchmark import run_bench
+        from matc.runtime.evaluate import check_context
         missing = check_context(mat, grid.get("output", "color"), grid.get("side", "front"), ctx)
         if missing:
             got.diagnostics.extend(missing)

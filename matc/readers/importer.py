@@ -11,10 +11,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
-from . import ir
-from .diagnostics import INPUT, Outcome, Severity, diag, has_errors
-from .display import display, display_path
-from .inputs import ReadError, read_input, read_source, sniff, source_name
+from matc.ir import fragments as ir
+from matc.diagnostics import INPUT, Outcome, Severity, diag, has_errors
+from matc.display import display, display_path
+from matc.system.inputs import ReadError, read_input, read_source, sniff, source_name
 
 
 @dataclass
@@ -41,7 +41,7 @@ def _load(source, kind: Optional[str], name: str):
         data = read_source(source)
         kind = kind or sniff(name, data)
     if kind == "vml":
-        from .frontend.vml import load_vml_scene
+        from matc.readers.vml import load_vml_scene
         res = load_vml_scene(data, name)
         materials, diags, bitmaps = list(res.materials), list(res.diagnostics), res.bitmaps
         for k, origin in enumerate(res.origins):
@@ -58,11 +58,11 @@ def _load(source, kind: Optional[str], name: str):
 
 def import_source(source, *, input_format: Optional[str] = None, bitmap_dir: Optional[str] = None,
                   bitmap_stem: Optional[str] = None, no_bitmaps: bool = False) -> Imported:
-    """``source`` (a path, "-" or a matc.inputs.Source) as matc source.  The
+    """``source`` (a path, "-" or a matc.system.inputs.Source) as matc source.  The
     bitmaps its textures read are written into ``bitmap_dir`` (when given and
     not ``no_bitmaps``) as ``STEM.nID.exr``, STEM ``bitmap_stem`` or the
     input's; the header comments say where, or why not."""
-    from .decompile import decompile, same_graph
+    from matc.backends.decompile import decompile, same_graph
     name = source_name(source)
     try:
         materials, diags, bitmaps, headers = _load(source, input_format, name)
@@ -104,7 +104,7 @@ def import_source(source, *, input_format: Optional[str] = None, bitmap_dir: Opt
 def _verify(text, materials, approximated, diags, same_graph):
     """Recompile the source and compare graphs: the promise of matc import,
     except for the materials (by index) the decompiler says it approximated."""
-    from .frontend.loader import load_source
+    from matc.frontend.loader import load_source
     loaded = load_source(text, "<imported>")
     if len(loaded.materials) != len(materials):
         diags.append(diag("E901", "internal error: the imported source does not compile back "
@@ -122,8 +122,8 @@ def _write_bitmaps(bitmaps, folder: str, stem: str, diags: list) -> dict:
     """Each bitmap as ``STEM.nID.exr`` (float, linear; channels R, G, B for
     color_r/g/b, other layers by their own names).  node id -> path."""
     import OpenImageIO as oiio
-    from .atomic import atomic_path, write_error
-    from .diagnostics import MatcError
+    from matc.system.atomic import atomic_path, write_error
+    from matc.diagnostics import MatcError
     out = {}
     try:
         Path(folder).mkdir(parents=True, exist_ok=True)

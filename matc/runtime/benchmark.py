@@ -1,6 +1,6 @@
 """The speed/accuracy trade of baking one material, measured (``matc bench``).
 
-For each size, the material is baked (in memory, through ``matc.bake``'s
+For each size, the material is baked (in memory, through ``matc.runtime.bake``'s
 banded ``bake_array``, so exactly what ``matc bake`` computes, minus the
 file) at every combination of precision (float32, float64), samples per
 pixel (1, 4, 16) and, when the output reads an alternative, path A and B.
@@ -35,11 +35,11 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from .bake import BakeSettings, bake_array, check_settings
-from .context import BakeContext
-from .diagnostics import MatcError, diag
-from .evaluate import needed, output_root
-from .ir import Alternative, Material
+from matc.runtime.bake import BakeSettings, bake_array, check_settings
+from matc.runtime.context import BakeContext
+from matc.diagnostics import MatcError, diag
+from matc.runtime.evaluate import needed, output_root
+from matc.ir.fragments import Alternative, Material
 
 PRECISIONS = ("float32", "float64")
 SAMPLES = (1, 4, 16)

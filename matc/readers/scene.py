@@ -32,12 +32,12 @@ from dataclasses import dataclass, field
 from json.decoder import scanstring
 from typing import Mapping, Optional
 
-from .context import (DEFAULT_LAYERS, BakeContext, Environment, LightSource, POINT_LAYERS,
+from matc.runtime.context import (DEFAULT_LAYERS, BakeContext, Environment, LightSource, POINT_LAYERS,
                       normalize)
-from .diagnostics import Diagnostic, MatcError, dedupe, diag
-from .display import display, display_path
-from .ir import NO_NODE, Alternative, Geometry, Material, Output, Span, Texture, remap_refs
-from .limits import MAX_JSON_DEPTH, MAX_TEXT_BYTES
+from matc.diagnostics import Diagnostic, MatcError, dedupe, diag
+from matc.display import display, display_path
+from matc.ir.fragments import NO_NODE, Alternative, Geometry, Material, Output, Span, Texture, remap_refs
+from matc.limits import MAX_JSON_DEPTH, MAX_TEXT_BYTES
 
 SIDES = ("front", "back")
 
@@ -348,8 +348,8 @@ def _check_strings(data, text: Optional[str]) -> None:
 
 def load_scene(path: str) -> Scene:
     """Read and check a scene file; raises MatcError(E702)."""
-    from .inputs import ReadError, read_file
-    from .report import remember_source
+    from matc.system.inputs import ReadError, read_file
+    from matc.report import remember_source
     try:
         raw = read_file(path, MAX_TEXT_BYTES)
     except ReadError as e:       # "cannot read NAME: why"
@@ -490,7 +490,7 @@ def _unreadable(material: Material, scene: Scene) -> set[int]:
     reachable (through either path of an alternative inside): found once for
     the whole graph, backwards from the reads themselves, so a material of
     100,000 nested alternatives costs one pass, not one per alternative."""
-    from .passes.cycles import links
+    from matc.passes.cycles import links
     frags = material.fragments
     users: dict[int, list[int]] = {}
     for fid, f in frags.items():
@@ -559,7 +559,7 @@ def apply_scene(material: Material, scene: Optional[Scene]) -> tuple[Material, l
     or is missing (E700).  Robust to broken graphs (the pipeline reports those)."""
     if scene is None:
         return material, []
-    from .passes.prune import live
+    from matc.passes.prune import live
     diags: list[Diagnostic] = []
     frags = dict(material.fragments)
     where = f" (scene {scene.path})" if scene.path else ""

@@ -17,8 +17,8 @@ import time
 from dataclasses import dataclass
 from typing import Optional
 
-from .diagnostics import MatcError, diag
-from .display import display
+from matc.diagnostics import MatcError, diag
+from matc.display import display
 
 _CONTEXT = None
 _CONTEXT_ERROR: Optional[str] = None
@@ -157,7 +157,7 @@ def _bind_scene(shader, interface, material, context, dtype):
     """Textures and the uniforms the shader's initialisers cannot hold (they
     come from files): bitmaps, the environment image and its irradiance."""
     import moderngl
-    from .evaluate import _Evaluator, _image, load_image
+    from matc.runtime.evaluate import _Evaluator, _image, load_image
 
     ctx = gl_context()
     # Every uniform's value, set explicitly: initialisers cannot hold NaN, and
@@ -198,7 +198,7 @@ def _bind_scene(shader, interface, material, context, dtype):
 def _records(material, points, context, layout, n):
     """(N, stride) float32 surface records from evaluator-style ``points``."""
     import numpy as np
-    from .evaluate import _Evaluator, _vec
+    from matc.runtime.evaluate import _Evaluator, _vec
 
     ev = _Evaluator(material, points, context, np.float32)
     cols = []
@@ -220,8 +220,8 @@ def evaluate_gl(material, output: str = "color", side: str = "front", *, points,
     context, through the ``points`` compute shader.  float32 only.  Raises
     MatcError as evaluate does (E700 missing layer or bitmap, E701 no such
     output side), GlUnavailable without a GL 4.3 context."""
-    from .context import BakeContext
-    from .evaluate import check_context, output_root
+    from matc.runtime.context import BakeContext
+    from matc.runtime.evaluate import check_context, output_root
 
     context = context or BakeContext()
     output_root(material, output, side)
@@ -240,8 +240,8 @@ class _PointsShader:
 
     def __init__(self, material, output, side, context, timings=None):
         import numpy as np
-        from .backends.glsl import emit_glsl
-        from .ir import Program
+        from matc.backends.glsl import emit_glsl
+        from matc.ir.fragments import Program
 
         res = emit_glsl(Program((material,)), form="points", material=material.name, output=output,
                         side=side, context=context)
@@ -302,9 +302,9 @@ def bake_image_gl(material, output: str = "color", side: str = "front", *, width
     rgba32f image (row 0 at the top), read back as (height, width, 3) float32.
     One sample per pixel, the bake plane of evaluate.plane_points."""
     import numpy as np
-    from .backends.glsl import LOCAL_SIZE, emit_glsl
-    from .context import BakeContext
-    from .ir import Program
+    from matc.backends.glsl import LOCAL_SIZE, emit_glsl
+    from matc.runtime.context import BakeContext
+    from matc.ir.fragments import Program
 
     context = context or BakeContext()
     res = emit_glsl(Program((material,)), form="compute", material=material.name, output=output,
@@ -365,8 +365,8 @@ class _ComputeBands:
 
     def __init__(self, material, settings, context):
         import numpy as np
-        from .backends.glsl import LOCAL_SIZE, emit_glsl
-        from .ir import Program
+        from matc.backends.glsl import LOCAL_SIZE, emit_glsl
+        from matc.ir.fragments import Program
 
         res = emit_glsl(Program((material,)), form="compute", material=material.name, output=settings.output,
                         side=settings.side, context=context)
@@ -441,7 +441,7 @@ class _PointBands:
 
     def __call__(self, rows):
         import numpy as np
-        from .evaluate import plane_points
+        from matc.runtime.evaluate import plane_points
 
         s = self.settings
         pts = plane_points(s.width, s.height, context=self.context, samples=s.samples, rows=rows, side=s.side,
@@ -467,7 +467,7 @@ def _start(material, settings, context):
 
 
 def gl_bake_engine(material, settings, context, rows):
-    """matc.bake's engine contract: the box-filtered colour of pixel rows
+    """matc.runtime.bake's engine contract: the box-filtered colour of pixel rows
     ``rows``, through the GLSL of the same material on the same points.  A
     whole bake goes through ``gl_bake_engine.start`` instead (compiled once)."""
     band = _start(material, settings, context)

@@ -30,7 +30,7 @@ arrays or 3-tuples of such scalars:
 frees each intermediate array once its last reader is done.  ``dtype``
 float64 is the reference path: it gives, bit for bit, what the constant
 folder computes for constant subgraphs, because the arithmetic fragments
-(blender, clamp, matrix, ramp) run the very functions of ``matc.semantics``
+(blender, clamp, matrix, ramp) run the very functions of ``matc.semantics.rules``
 with a numpy ``xp``.  float32 is the fast path and keeps every per-point
 operation in float32, noise included (it wraps its lattice exactly with fmod
 instead of widening to float64), so a float32 GLSL shader can match it.  The
@@ -59,16 +59,16 @@ from typing import Mapping, Optional
 
 import numpy as np
 
-from . import noise as noise_mod
-from .context import BakeContext, eye_frame, normalize
-from .diagnostics import Diagnostic, MatcError, diag
-from .display import display
-from .limits import MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, MAX_ROW_SAMPLES, MAX_SAMPLES
-from .ir import (Alternative, Animation, Blender, BlendType, Color, Fragment, Geometry, Light,
+from matc.semantics import noise as noise_mod
+from matc.runtime.context import BakeContext, eye_frame, normalize
+from matc.diagnostics import Diagnostic, MatcError, diag
+from matc.display import display
+from matc.limits import MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, MAX_ROW_SAMPLES, MAX_SAMPLES
+from matc.ir.fragments import (Alternative, Animation, Blender, BlendType, Color, Fragment, Geometry, Light,
                  LightType, Material, Matrix, Noise, Reflection, Texture, Transparency,
                  View, Volume, ref_fields)
-from .passes.fold import known_constants
-from .semantics import RULES, matrix_rows
+from matc.passes.fold import known_constants
+from matc.semantics.rules import RULES, matrix_rows
 
 # --------------------------------------------------------------------------- the numpy xp
 

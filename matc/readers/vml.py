@@ -26,11 +26,11 @@ import xml.parsers.expat as expat
 from dataclasses import dataclass, field
 from typing import Optional
 
-from .. import ir
-from ..diagnostics import Diagnostic, Note, diag
-from ..display import display
-from ..ir import Span
-from ..limits import MAX_BITMAP_TEXELS, MAX_LISTED_IDS, MAX_VML_BITMAP_VALUES
+from matc.ir import fragments as ir
+from matc.diagnostics import Diagnostic, Note, diag
+from matc.display import display
+from matc.ir.fragments import Span
+from matc.limits import MAX_BITMAP_TEXELS, MAX_LISTED_IDS, MAX_VML_BITMAP_VALUES
 
 # --------------------------------------------------------------------------- a small DOM
 
@@ -254,7 +254,7 @@ def load_vml_scene(data: bytes, source: str) -> VmlResult:
     except Exception as e:   # expat itself failing (e.g. an encoding it cannot load)
         diags.append(diag("E600", f"cannot read {source} as XML: {e}", Span(source, 1, 1, 1, 2)))
         return VmlResult([], diags)
-    from ..report import remember_source
+    from matc.report import remember_source
     remember_source(source, text)
     res = VmlResult(diagnostics=diags, text=text)
     if root is None:

@@ -32,7 +32,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Mapping, Optional, Union
 
-from .diagnostics import MatcError, diag
+from matc.diagnostics import MatcError, diag
 
 Vec3 = tuple[float, float, float]
 LayerSource = Union[str, tuple]       # a name from POINT_LAYERS, or a (1,) / (3,) tuple of floats

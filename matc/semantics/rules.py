@@ -39,7 +39,7 @@ import math
 from dataclasses import dataclass
 from typing import Callable, Optional
 
-from .ir import (Blender, BlendType, Clamp, Fragment, FragmentType,
+from matc.ir.fragments import (Blender, BlendType, Clamp, Fragment, FragmentType,
                  Matrix, Ramp, RampType)
 
 

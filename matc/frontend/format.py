@@ -32,8 +32,8 @@ import bisect
 from dataclasses import dataclass, field
 from typing import Optional
 
-from .diagnostics import MatcError, diag
-from .frontend import ast as A
+from matc.diagnostics import MatcError, diag
+from matc.frontend import ast as A
 
 WIDTH = 100
 MATRIX_ITEMS = 16
@@ -94,7 +94,7 @@ class _Layout:
 
     # ------------------------------------------------------------------ tokens
     def _lex(self):
-        from .frontend.parser import _parser
+        from matc.frontend.parser import _parser
         pending: list[A.Comment] = []
         for tok in _parser().lex(self.text, dont_ignore=True):
             if tok.type == "WS":
@@ -644,7 +644,7 @@ class _Writer:
 
 
 def _span(tok):
-    from .ir import Span
+    from matc.ir.fragments import Span
     return Span("", tok.line, tok.column, tok.end_line, tok.end_column)
 
 
@@ -713,7 +713,7 @@ def _shape(e, out: list):
 
 
 def _format(text: str, path: str) -> str:
-    from .frontend.parser import parse
+    from matc.frontend.parser import parse
     module, diags = parse(text, path)
     if diags or module is None:
         raise MatcError(diags or [diag("E100", f"{path} cannot be parsed")])
@@ -740,6 +740,6 @@ def _format(text: str, path: str) -> str:
 def format_source(text: str, path: str = "<input>") -> str:
     """``text`` in the canonical layout.  Raises MatcError (with the syntax
     diagnostics) when it does not parse: fmt never guesses."""
-    from .deep import run_deep
+    from matc.system.deep import run_deep
     text = text.replace("\r\n", "\n")
     return run_deep(_format, text, path)

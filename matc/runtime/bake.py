@@ -4,7 +4,7 @@ The plane is evaluated in bands of whole pixel rows, each small enough
 (about BAND_POINTS surface points) that memory stays bounded whatever the
 size: a band is evaluated, box-filtered over its samples and written out as
 scanlines before the next one starts, so a 16384 x 16384 bake never holds the
-image.  Files are written through ``matc.atomic``: an interrupted or failed
+image.  Files are written through ``matc.system.atomic``: an interrupted or failed
 bake leaves no partial file (and any earlier file stays as it was).
 
 Engines: ``ENGINES`` maps a name to a function
@@ -19,7 +19,7 @@ attributes: ``start(material, settings, context)`` returns the function of
 optional ``close()``; ``band_points``, the band size it prefers;
 ``unusable(settings)``, why it cannot bake ``settings`` here (None: it can).
 "numpy" is :func:`numpy_engine`, the reference.  A plug-in registers itself
-from its own module ``matc.engine_<name>`` (see matc.engines), which
+from its own module ``matc.engine_<name>`` (see matc.runtime.engines), which
 :func:`get_engine` imports on demand (so ``--engine gl`` loads
 ``matc/engine_gl.py``).  ``auto`` picks one (:func:`resolve_engine`): the
 first of engines.AUTO_ORDER that can bake the settings, so gl where a GL
@@ -46,13 +46,15 @@ from typing import Callable, Iterator, Optional
 
 import numpy as np
 
-from . import __version__, engines
-from .atomic import atomic_path, write_error
-from .context import BakeContext
-from .diagnostics import MatcError, diag
-from .display import display, json_safe
-from .evaluate import evaluate, image_size_problems, plane_points, sample_offsets
-from .ir import Material
+from matc import __version__
+
+from matc.runtime import engines
+from matc.system.atomic import atomic_path, write_error
+from matc.runtime.context import BakeContext
+from matc.diagnostics import MatcError, diag
+from matc.display import display, json_safe
+from matc.runtime.evaluate import evaluate, image_size_problems, plane_points, sample_offsets
+from matc.ir.fragments import Material
 
 #: Surface points evaluated at once (a band is this many points, at least one row).
 #: Small bands keep numpy's temporaries in cache and out of fresh mmap'ed pages.

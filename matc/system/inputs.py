@@ -15,10 +15,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
-from .diagnostics import Diagnostic, diag
-from .display import display_path
-from .limits import MAX_DATA_BYTES, MAX_TEXT_BYTES
-from .report import remember_source
+from matc.diagnostics import Diagnostic, diag
+from matc.display import display_path
+from matc.limits import MAX_DATA_BYTES, MAX_TEXT_BYTES
+from matc.report import remember_source
 
 KINDS = ("mat", "json", "bytes", "vml")
 TEXT_KINDS = ("mat", "json")
@@ -175,7 +175,7 @@ def decode_text(data: bytes, name: str) -> tuple[Optional[str], list[Diagnostic]
     try:
         return data.decode("utf-8"), []
     except UnicodeDecodeError as e:
-        from .ir import Span
+        from matc.ir.fragments import Span
         line = data[:e.start].count(b"\n") + 1
         col = e.start - (data.rfind(b"\n", 0, e.start) + 1) + 1
         return None, [diag("E112", f"{display_path(name)} is not UTF-8 text (byte 0x{data[e.start]:02x})",
@@ -229,12 +229,12 @@ def read_input(path, kind: Optional[str] = None, data: Optional[bytes] = None) -
     if len(data) > _limit(kind):
         return Input(name, kind, [], [diag("E112", _too_large(display_path(name), _limit(kind)))])
     if kind == "bytes":
-        from .backends.wire_decode import decode_stream
+        from matc.readers.wire import decode_stream
         res = decode_stream(data, source=name)
         return Input(name, kind, list(res.materials), list(res.diagnostics))
     if kind == "vml":
         try:
-            from .frontend.vml import load_vml
+            from matc.readers.vml import load_vml
         except ImportError:
             return Input(name, kind, [], [diag("E901", "this matc cannot read VML yet")])
         res = load_vml(data, name)
@@ -244,9 +244,9 @@ def read_input(path, kind: Optional[str] = None, data: Optional[bytes] = None) -
         return Input(name, kind, [], errs)
     remember_source(name, text)
     if kind == "json":
-        from .backends.json_graph import from_json
+        from matc.backends.json_graph import from_json
         program, diags = from_json(text, name)
         return Input(name, kind, list(program.materials) if program else [], list(diags))
-    from .frontend.loader import load_source
+    from matc.frontend.loader import load_source
     loaded = load_source(text, name)
     return Input(name, kind, loaded.materials, loaded.diagnostics)

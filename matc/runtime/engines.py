@@ -1,12 +1,12 @@
 """Which bake engines this matc has, without importing any of them (numpy
 included), so that ``matc bake --help`` and its errors can list them.
 
-* ``numpy``: the reference evaluator (matc.evaluate), always present.
+* ``numpy``: the reference evaluator (matc.runtime.evaluate), always present.
 * a plug-in: a module ``matc/engine_<name>.py`` that defines ``installed()``
   (are its requirements importable? cheap, silent) and ``register(engines)``
-  (put the engine function into matc.bake.ENGINES); ``gl`` is one.
+  (put the engine function into matc.runtime.bake.ENGINES); ``gl`` is one.
 * ``auto``: not an engine but a rule, the first of AUTO_ORDER that is
-  installed and can bake the settings here (matc.bake.resolve_engine).
+  installed and can bake the settings here (matc.runtime.bake.resolve_engine).
 """
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ _PREFIX = "engine_"
 
 def plugin_names() -> list[str]:
     """The engine modules in the matc package, installed or not (not imported)."""
-    from . import __path__ as pkg_path
+    from matc.runtime import __path__ as pkg_path
     return sorted(m.name[len(_PREFIX):] for m in pkgutil.iter_modules(pkg_path) if m.name.startswith(_PREFIX))
 
 
@@ -34,7 +34,7 @@ def plugin(name: str):
     if name not in plugin_names():
         return None
     try:
-        return importlib.import_module(f"matc.{_PREFIX}{name}")
+        return importlib.import_module(f"matc.runtime.{_PREFIX}{name}")
     except ImportError:
         return None
 

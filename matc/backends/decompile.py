@@ -34,10 +34,10 @@ import struct
 from dataclasses import dataclass, field
 from typing import Iterable, Optional, Sequence
 
-from . import ir
-from .diagnostics import Diagnostic, diag
-from .display import display, unsafe
-from .frontend.builtins import BUILTINS, CANONICAL_WORDS, CONSTANT_NAMES, ENUM_WORDS
+from matc.ir import fragments as ir
+from matc.diagnostics import Diagnostic, diag
+from matc.display import display, unsafe
+from matc.frontend.builtins import BUILTINS, CANONICAL_WORDS, CONSTANT_NAMES, ENUM_WORDS
 
 MAX_INLINE_DEPTH = 6      # deeper expressions get an intermediate binding, for readability
 
@@ -106,7 +106,7 @@ def spellable(s: str) -> str:
 def comment(text: str) -> str:
     """One comment line: ``text`` escaped (a newline shows as ``\\n``, so it
     cannot end the comment) and cut to a bounded length."""
-    from .limits import MAX_MESSAGE_CHARS
+    from matc.limits import MAX_MESSAGE_CHARS
     return f"# {display(text, limit=MAX_MESSAGE_CHARS)}" if text else "#"
 
 
@@ -215,7 +215,7 @@ def _refined_colors(nodes, frag, tgt) -> dict:
     however deep it is; only the members of a cycle are refined round by round,
     among themselves (a global round-by-round refinement would take as many
     rounds as the graph is deep: quadratic)."""
-    from .passes.cycles import strongly_connected
+    from matc.passes.cycles import strongly_connected
     succ = {n: [t for t in tgt[n] if t is not None and t != "dangling"] for n in nodes}
     intern: dict = {}
     color: dict = {}
@@ -711,10 +711,10 @@ class Decompiled:
 
 def decompile(materials: Iterable[ir.Material], *, title: Optional[str] = None,
               headers: Optional[dict] = None) -> Decompiled:
-    """Materials as one source file in the canonical layout (matc.format).
+    """Materials as one source file in the canonical layout (matc.frontend.format).
     ``headers``: material index -> comment lines written above it.  Material
     names are made into language names, unique within the file."""
-    from .format import format_source
+    from matc.frontend.format import format_source
     diags: list[Diagnostic] = []
     approximated: set = set()
     parts = []

@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import json
 
-from .display import json_safe
-from .ir import (BOOL, ENUM, IDENTITY16, MATRIX16, NAME, NO_NODE, NODE, RAMP_POINTS, REAL, REF,
+from matc.display import json_safe
+from matc.ir.fragments import (BOOL, ENUM, IDENTITY16, MATRIX16, NAME, NO_NODE, NODE, RAMP_POINTS, REAL, REF,
                  Blender, Clamp, Color, Fragment, Material, Output, Program, RampPoint, wire_fields)
 
 # The field that names the fragment's flavour, printed as a word after the type.

@@ -37,9 +37,9 @@ import time
 from pathlib import Path
 from typing import Iterable, Optional
 
-from .diagnostics import MatcError, diag
-from .display import display_path
-from .limits import STALE_TEMP_SECONDS
+from matc.diagnostics import MatcError, diag
+from matc.display import display_path
+from matc.limits import STALE_TEMP_SECONDS
 
 TEMP_MARK = ".matc-tmp-"
 #: Longest part of the target's name kept in a temporary file's name (NAME_MAX is 255).

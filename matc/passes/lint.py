@@ -6,12 +6,12 @@ never raises, it just has less to say about them.
 """
 from __future__ import annotations
 
-from .diagnostics import Diagnostic, Note, diag
-from .ir import (OUTPUT_LABELS, Alternative, Blender, BlendType, Color, Geometry, Material, Texture)
-from .irprint import describe
-from .passes.cycles import is_id, links, successors, topological_order
-from .passes.merge import equivalence_classes
-from .passes.prune import live, reachable
+from matc.diagnostics import Diagnostic, Note, diag
+from matc.ir.fragments import (OUTPUT_LABELS, Alternative, Blender, BlendType, Color, Geometry, Material, Texture)
+from matc.ir.printer import describe
+from matc.passes.cycles import is_id, links, successors, topological_order
+from matc.passes.merge import equivalence_classes
+from matc.passes.prune import live, reachable
 
 #: Layer names Verse data uses by convention (reference-renderer-notes.md): geometry
 #: layers, and the layers of a bitmap node that a texture reads.

@@ -47,13 +47,13 @@ from typing import Iterable, Optional
 
 import numpy as np
 
-from . import __version__
-from .atomic import atomic_path, write_error
-from .context import BakeContext, LightSource, normalize
-from .diagnostics import MatcError, diag
-from .evaluate import evaluate, image_size_problems, needed, output_root, sample_offsets
-from .ir import Geometry, Material, Transparency
-from .limits import MAX_PREVIEW_SIZE
+from matc import __version__
+from matc.system.atomic import atomic_path, write_error
+from matc.runtime.context import BakeContext, LightSource, normalize
+from matc.diagnostics import MatcError, diag
+from matc.runtime.evaluate import evaluate, image_size_problems, needed, output_root, sample_offsets
+from matc.ir.fragments import Geometry, Material, Transparency
+from matc.limits import MAX_PREVIEW_SIZE
 
 VIEW_HALF = 1.15            # half the image's extent in world units: a margin around the sphere
 CHECKER_CELLS = 8           # checker cells across the image
@@ -248,7 +248,7 @@ def render(material: Material, settings: PreviewSettings = PreviewSettings(),
            context: Optional[BakeContext] = None) -> np.ndarray:
     """The preview's linear colour, (size, size, 3) float64; NaN pixels are NAN_COLOR.
     Raises MatcError for what the context lacks (E700/E703) or a missing output (E701)."""
-    from .evaluate import check_context
+    from matc.runtime.evaluate import check_context
     settings.check()
     context = preview_context(context)
     has_front, has_back = sides(material, settings.output)
@@ -373,8 +373,8 @@ def render_gallery(out_dir: str, *, size: int = 160, samples: int = 9,
     """A preview PNG per material of every stdlib file (or ``sources``), named
     after the material, into ``out_dir``.  Returns the files written."""
     import tempfile
-    from .compiler import compile_paths
-    from .frontend.loader import stdlib_dirs
+    from matc.compiler import compile_paths
+    from matc.frontend.loader import stdlib_dirs
     if sources is None:
         sources = sorted(str(p) for d in stdlib_dirs()[:1] for p in Path(d).glob("*.mat"))
     out = Path(out_dir)
