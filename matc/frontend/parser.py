@@ -30,6 +30,7 @@ if "regex" not in sys.modules:
 
 from lark import Lark, Token, Transformer
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
+from lark.parsers.lalr_analysis import Shift
 
 from matc.diagnostics import Diagnostic, diag
 from matc.ir.fragments import Span
@@ -263,23 +264,46 @@ def _expected(names) -> str:
     return "; expected " + (names[0] if len(names) == 1 else ", ".join(names[:-1]) + " or " + names[-1])
 
 
-def _dry_copy(ip):
-    """A copy of the interactive parser to try a token on, without copying the
-    syntax tree built so far (a deep copy per error made recovery quadratic:
-    49 s for a 100 KB file with 2,000 errors) and without running the tree
-    builder, so the trial shares nothing that it could change."""
-    import copy as _copy
-    trial = ip.copy(deepcopy_values=False)
-    conf = _copy.copy(trial.parser_state.parse_conf)
-    conf.callbacks = {}
-    trial.parser_state.parse_conf = conf
-    return trial
+def _viable(ip, types) -> bool:
+    """Whether the parser would take the tokens ``types`` in turn, found by
+    running the LALR table on a view of the state stack: reductions pop from
+    the real stack's index and push onto a small overlay, so nothing is copied.
+    (lark's ``accepts()`` copies the whole stack per terminal: recovering from
+    errors 80,000 brackets deep took minutes.)"""
+    conf = ip.parser_state.parse_conf
+    states, end_state, stack = conf.states, conf.end_state, ip.parser_state.state_stack
+    base, overlay = len(stack), []
+
+    def top():
+        return overlay[-1] if overlay else stack[base - 1]
+
+    for t in types:
+        while True:
+            action = states[top()].get(t)
+            if action is None:
+                return False
+            kind, arg = action
+            if kind is Shift:
+                overlay.append(arg)
+                break
+            popped = min(len(arg.expansion), len(overlay))
+            del overlay[len(overlay) - popped:]
+            base -= len(arg.expansion) - popped
+            overlay.append(states[top()][arg.origin.name][1])
+            if t == "$END" and overlay[-1] == end_state:
+                return True
+    return True
+
+
+def _accepts(ip) -> set[str]:
+    """The terminals the parser can take next (as ``accepts()``, without copies)."""
+    return {t for t in ip.choices() if t.isupper() and _viable(ip, (t,))}
 
 
 def _close_all(ip, at: Span) -> bool:
     """At end of file, insert closing tokens until the parse can finish."""
-    for _ in range(10000):
-        acc = ip.accepts()
+    for _ in range(2 * MAX_NESTING + 10):     # each filler closes a bracket or ends an item
+        acc = _accepts(ip)
         if "$END" in acc:
             return True
         for ins in _INSERTABLE:
@@ -323,7 +347,7 @@ def parse(text: str, file: str = "<input>") -> tuple[Optional[A.Module], list[Di
                 eol = len(text) if eol < 0 else eol
                 e.interactive_parser.lexer_thread.state.line_ctr.feed(text[e.pos_in_stream:eol])
                 ip = e.interactive_parser
-                if "STRING" in ip.accepts():
+                if "STRING" in _accepts(ip):
                     ip.feed_token(Token("STRING", '""', e.pos_in_stream, e.line, e.column, e.line, e.column + 1))
                 return True
             diags.append(diag("E101", f"unexpected character {ch!r}", sp))
@@ -333,7 +357,7 @@ def parse(text: str, file: str = "<input>") -> tuple[Optional[A.Module], list[Di
         tok = e.token
         pos = tok.start_pos if tok.start_pos is not None else len(text)
         ip = e.interactive_parser
-        accepts = ip.accepts()
+        accepts = _accepts(ip)
         close = pos - state["last_err_pos"] < 3 and tok.type != "$END"
         if not close or not diags:
             diags.append(diag("E100", f"unexpected {_describe(tok)}{_expected(accepts)}",
@@ -344,18 +368,12 @@ def parse(text: str, file: str = "<input>") -> tuple[Optional[A.Module], list[Di
         # Recovery 1: insert the one closing token that makes the parse go on.
         for ins in _INSERTABLE:
             if ins in accepts:
-                trial = _dry_copy(ip)
-                filler = Token.new_borrow_pos(ins, _FILLER.get(ins, ""), tok)
-                try:
-                    trial.feed_token(filler)
-                    if tok.type in trial.accepts():
-                        ip.feed_token(filler)
-                        if tok.type == "$END":
-                            return True
-                        ip.feed_token(tok)
+                if _viable(ip, (ins, tok.type)):
+                    ip.feed_token(Token.new_borrow_pos(ins, _FILLER.get(ins, ""), tok))
+                    if tok.type == "$END":
                         return True
-                except UnexpectedInput:
-                    continue
+                    ip.feed_token(tok)
+                    return True
         if tok.type == "$END":
             return False
         return True  # Recovery 2: drop the token.
