@@ -9,7 +9,10 @@ every run must keep (README "Exit status"; issue 8):
   (tests/robust_support.py says why);
 - no raw control character (ESC, BEL, C1...) on stderr, nor on stdout where
   it is text; no value of the process environment in any output;
-- bounded time: a case that runs past --timeout seconds (default 10) is a hang;
+- bounded time: a case that runs past --timeout seconds (default 10), plus
+  SECONDS_PER_MIB for each MiB of input, is a hang (matc's work is linear in
+  its input, but a 1.4 MB file of 165,000 bindings takes import ~30 s to parse,
+  lower, decompile, format and re-check: that is slow, not hung);
 - no file touched in the scratch directory but the requested outputs.
 
     python bench/fuzz_all.py --count 100000 --seed 1
@@ -50,7 +53,8 @@ sys.path.insert(0, str(ROOT / "bench"))      # a fork server's workers import th
 import robust_support as rs  # noqa: E402
 
 READERS = ("bytes", "json", "vml", "mat", "scene", "cli")
-SECRET = "MATC_FUZZ_SECRET_7c1e9f"     # put in the environment; must never be printed
+SECRET = "MATC_FUZZ_SECRET_7c1e9f"
+SECONDS_PER_MIB = 60.0     # time allowed per MiB of input on top of --timeout (a loaded 2-core machine)     # put in the environment; must never be printed
 
 # --------------------------------------------------------------------------- seeds
 
@@ -760,8 +764,8 @@ def worker(conn, reader: str, seed: int, start: int, stop: int, scratch: str, me
     case_dir.mkdir(parents=True, exist_ok=True)
     os.chdir(case_dir)
     for i in range(start, stop):
-        conn.send(("start", i))
         case = make_case(reader, seed, i, seeds)
+        conn.send(("start", i, sum(len(d) for d in case.files.values()) + len(case.stdin or b"")))
         try:
             found = execute(case, case_dir)
         except MemoryError:
@@ -830,12 +834,12 @@ def run_reader(reader: str, seed: int, count: int, budget: float | None, timeout
                         daemon=True)
         p.start()
         child.close()
-        current = None
+        current, allowance = None, timeout
         while True:
             left = None if budget is None else budget - (time.monotonic() - t0)
             if left is not None and left <= 0 and current is None:
                 break
-            wait = timeout if current is not None else max(timeout, 120)
+            wait = allowance if current is not None else max(timeout, 120)
             if not parent.poll(wait):
                 kind = "hang" if current is not None else "stall"
                 _record(tally, reader, current if current is not None else i, [(kind, f"no answer in {wait} s")],
@@ -852,7 +856,7 @@ def run_reader(reader: str, seed: int, count: int, budget: float | None, timeout
                 i = (current if current is not None else i) + 1
                 break
             if msg[0] == "start":
-                current = msg[1]
+                current, allowance = msg[1], timeout + SECONDS_PER_MIB * msg[2] / (1 << 20)
             elif msg[0] == "done":
                 _, idx, found, small = msg
                 tally.cases[reader] += 1
