@@ -1,8 +1,10 @@
-"""End to end through ``python -m matc``: what a person or a CI job sees.
+"""End to end through the ``matc`` command: what a person or a CI job sees.
 
-Every run here is a real subprocess, so these tests see exactly the exit
-status, standard output and standard error a user would, and catch anything
-that escapes as a Python traceback."""
+Runs are in-process (tests/cli_support.py: ``matc.cli.main(argv)`` with the
+standard streams in memory), so they see the exit status, standard output and
+standard error a user would, and catch anything that escapes as a traceback.
+The few that need a real process (the console script, ``python -m matc``'s
+exit statuses, hash seeds, start-up imports and time) run one."""
 from __future__ import annotations
 
 import json
@@ -16,6 +18,7 @@ from pathlib import Path
 
 import pytest
 
+from cli_support import matc
 from matc.diagnostics import CODES
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -47,14 +50,13 @@ material broken {
 """
 
 
-def matc(*args, input: bytes | None = None, cwd=None, env_extra=None, timeout=120):
+def matc_process(*args, program=(sys.executable, "-m", "matc"), env_extra=None, timeout=120):
+    """A real ``python -m matc`` (or ``program``) process, for what only a process shows."""
     env = {k: v for k, v in os.environ.items() if k != "MATC_DEBUG"}
     env.update(env_extra or {})
-    r = subprocess.run([sys.executable, "-m", "matc", *map(str, args)], input=input, capture_output=True,
-                       cwd=cwd or ROOT, env=env, timeout=timeout)
-    for stream in (r.stdout, r.stderr):
-        assert b"Traceback (most recent call last)" not in stream, r.stderr.decode(errors="replace")
-        assert b"RecursionError" not in stream
+    r = subprocess.run([*program, *map(str, args)], capture_output=True, cwd=ROOT, env=env, timeout=timeout,
+                       stdin=subprocess.DEVNULL)
+    assert b"Traceback (most recent call last)" not in r.stdout + r.stderr, r.stderr.decode(errors="replace")
     return r
 
 
@@ -178,6 +180,21 @@ def test_exit_0_1_2(broken):
         assert "Error" in err(r) or "error" in err(r)
 
 
+def test_the_program_exits_0_1_2(broken):
+    """The statuses as a shell sees them, from a real process."""
+    assert [matc_process(*args).returncode for args in (["compile", GRAY], ["compile", broken], ["compile"])] \
+        == [0, 1, 2]
+
+
+def test_the_console_script_runs():
+    import shutil
+    script = shutil.which("matc")
+    if script is None:
+        pytest.skip("the matc console script is not installed here")
+    r = matc_process("compile", GRAY, program=(script,), env_extra={"PYTHONPATH": str(ROOT)})
+    assert r.returncode == 0 and r.stdout == GRAY_BYTES
+
+
 def test_help_and_version_exit_0():
     for args in (["--help"], ["-h"], ["--version"], ["compile", "--help"], ["lint", "--help"]):
         r = matc(*args)
@@ -283,17 +300,22 @@ def test_garbage_gets_a_reason_not_a_traceback(tmp_path, cmd, name, data):
 
 # --------------------------------------------------------------------------- determinism
 
-def test_output_is_identical_across_hash_seeds(tmp_path, warned):
-    files = sorted(STDLIB.glob("*.mat"))
-    runs = []
+def test_output_is_identical_across_hash_seeds(warned):
+    # One process a seed (the seed is fixed when the interpreter starts), four runs in it.
+    files = [str(p) for p in sorted(STDLIB.glob("*.mat"))]
+    runs = [["compile", *files], ["compile", "-t", "json", *files], ["lint", "-f", "sarif", str(warned)],
+            ["compile", "--emit", "ir", str(MARBLE)]]
+    script = ("import hashlib, json, sys; from cli_support import matc; "
+              "print(json.dumps([[len(r.stdout), hashlib.sha256(r.stdout).hexdigest()] "
+              "for r in (matc(*a) for a in json.loads(sys.argv[1]))]))")
+    digests = []
     for seed in ("0", "1", "4242"):
-        env = {"PYTHONHASHSEED": seed}
-        runs.append((matc("compile", *files, env_extra=env).stdout,
-                     matc("compile", "-t", "json", *files, env_extra=env).stdout,
-                     matc("lint", "-f", "sarif", warned, env_extra=env).stdout,
-                     matc("compile", "--emit", "ir", MARBLE, env_extra=env).stdout))
-    assert runs[0][0] and runs[0][1] and runs[0][2] and runs[0][3]
-    assert runs[0] == runs[1] == runs[2]
+        r = matc_process(json.dumps(runs), program=(sys.executable, "-c", script),
+                         env_extra={"PYTHONHASHSEED": seed, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests")])})
+        assert r.returncode == 0, r.stderr.decode(errors="replace")
+        digests.append(json.loads(r.stdout))
+    assert all(size for size, _ in digests[0])
+    assert digests[0] == digests[1] == digests[2]
 
 
 # --------------------------------------------------------------------------- lint formats
@@ -492,7 +514,7 @@ def _long_sum(n: int) -> bytes:
 def test_deep_input_compiles_or_is_refused_clearly(tmp_path, cmd, name, source):
     p = tmp_path / f"{name}.mat"
     p.write_bytes(source)
-    r = matc(cmd, p, timeout=300)
+    r = matc(cmd, p)
     if r.returncode == 0:
         if cmd == "compile":
             assert r.stdout.startswith(b"\x44")
@@ -506,7 +528,7 @@ def test_deep_input_beyond_the_limit_is_refused_with_e109(tmp_path):
 
     p = tmp_path / "deeper.mat"
     p.write_bytes(_deep_parens(MAX_DEPTH + 10))
-    r = matc("lint", "-f", "json", p, timeout=300)
+    r = matc("lint", "-f", "json", p)
     assert r.returncode in (1, 2)
     codes = {d["code"] for d in json.loads(r.stdout)["diagnostics"]} if r.stdout else set()
     assert "E109" in codes or "E109" in err(r), err(r)
@@ -515,9 +537,9 @@ def test_deep_input_beyond_the_limit_is_refused_with_e109(tmp_path):
 # --------------------------------------------------------------------------- timing
 
 def test_lint_one_file_wall_time(capsys):
-    matc("lint", MARBLE)                   # warm the grammar cache
+    matc_process("lint", MARBLE)           # warm the grammar cache
     t0 = time.perf_counter()
-    r = matc("lint", MARBLE)
+    r = matc_process("lint", MARBLE)
     wall = time.perf_counter() - t0
     assert r.returncode == 0
     with capsys.disabled():
