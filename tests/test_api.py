@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 import matc
+from cli_support import matc as run_matc
 from matc.diagnostics import CODES, INPUT, READ, TROUBLE, Severity, diag, exit_status
 from matc.ir.fragments import Span
 
@@ -23,8 +24,7 @@ READS_A = 'material m { output color(front: geometry("a", "a", "a")) }\n'
 
 
 def cli(*args, cwd=None, stdin=None):
-    return subprocess.run([sys.executable, "-m", "matc", *map(str, args)], capture_output=True, cwd=cwd,
-                          input=stdin, timeout=300)
+    return run_matc(*args, cwd=cwd, input=stdin)
 
 
 # --------------------------------------------------------------------------- the README

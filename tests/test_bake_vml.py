@@ -1,11 +1,10 @@
 """`matc bake` reads a VML scene's bitmap nodes itself: the texture fragment of
 texturequad.vml bakes with the bitmap it names, no --bitmap needed, and gives
 the same pixels as importing first and binding the exported image."""
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from cli_support import matc as run_matc
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "vml"
 if not SHARED.is_dir():
@@ -13,7 +12,7 @@ if not SHARED.is_dir():
 
 
 def matc(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "matc", *args], cwd=cwd, capture_output=True, text=True)
+    return run_matc(*args, cwd=cwd, text=True)
 
 
 def pixels(path):

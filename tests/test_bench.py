@@ -3,12 +3,11 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_support import matc
 
 from matc.runtime import benchmark as bm
 from matc.compiler import compile_paths
@@ -32,8 +31,7 @@ def material(src, tmp_path):
 
 
 def run_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "matc", *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=120)
+    return matc(*args, cwd=cwd, text=True)
 
 
 # --------------------------------------------------------------------------- measures

@@ -238,8 +238,6 @@ def test_any_graph_decompiles_to_source_that_parses(m):
 
 # --------------------------------------------------------------------------- matc import
 
-import subprocess
-import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -247,8 +245,7 @@ SAMPLES = ROOT.parent / "shared" / "vml"
 GOLDEN = ROOT / "tests" / "golden" / "import"
 
 
-def matc(*args, cwd=None, input=None):
-    return subprocess.run([sys.executable, "-m", "matc", *args], capture_output=True, cwd=cwd, input=input)
+from cli_support import matc  # noqa: E402 - the command's tests start here
 
 
 @pytest.mark.skipif(not SAMPLES.is_dir(), reason="shared/vml samples not present")

@@ -4,11 +4,10 @@ from __future__ import annotations
 import os
 import re
 import stat
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from cli_support import matc
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from matc.ir import fragments as ir
@@ -153,8 +152,7 @@ def test_layout_of_the_input_does_not_matter(path, rnd):
 
 
 def run(*args, input=None, cwd=None):
-    return subprocess.run([sys.executable, "-m", "matc", "fmt", *args], capture_output=True, text=True,
-                          input=input, cwd=cwd)
+    return matc("fmt", *args, input=input, cwd=cwd, text=True)
 
 
 def test_cli_in_place_check_diff_and_stdin(tmp_path):

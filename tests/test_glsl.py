@@ -12,6 +12,7 @@ import sys
 from fractions import Fraction
 
 import pytest
+from cli_support import matc
 from hypothesis import given, settings, strategies as st
 
 from glsl_support import STAGE, assert_glslang_ok, functions_harness
@@ -269,15 +270,13 @@ def test_cli_writes_glsl_and_interface(tmp_path):
     src.write_text("material shiny_2 {\n output color(front: view() * 0.5)\n}\n")
     itf = tmp_path / "i.json"
     out = tmp_path / "m.frag"
-    r = subprocess.run([sys.executable, "-m", "matc", "compile", "-t", "glsl", "--glsl-form", "fragment",
-                        "--glsl-version", "330", "--interface-out", str(itf), "-o", str(out), str(src)],
-                       capture_output=True, text=True)
+    r = matc("compile", "-t", "glsl", "--glsl-form", "fragment", "--glsl-version", "330",
+             "--interface-out", itf, "-o", out, src, text=True)
     assert r.returncode == 0, r.stderr
     assert out.read_text().startswith("#version 330 core\n")
     assert json.loads(itf.read_text())["functions"][0]["name"] == "matc_shiny_2_color_front"
     assert_glslang_ok(out.read_text(), "frag")
-    r = subprocess.run([sys.executable, "-m", "matc", "compile", "-t", "glsl", "--glsl-form", "compute",
-                        "--glsl-version", "330", str(src)], capture_output=True, text=True)
+    r = matc("compile", "-t", "glsl", "--glsl-form", "compute", "--glsl-version", "330", src, text=True)
     assert r.returncode == 2 and "E901" in r.stderr and "Traceback" not in r.stderr
 
 
@@ -368,11 +367,11 @@ def test_cli_scene_gives_the_compute_form_its_layers_and_lights(tmp_path):
                                  "lights": [{"type": "point", "position": [0, 0, 2], "color": [1, 0.5, 0.25]}]}))
     src = tmp_path / "m.mat"
     src.write_text('material m {\n output color(front: geometry("a", "b", "c") * light(direct))\n}\n')
-    args = [sys.executable, "-m", "matc", "compile", "-t", "glsl", "--glsl-form", "compute", str(src)]
-    r = subprocess.run(args, capture_output=True, text=True)
+    args = ["compile", "-t", "glsl", "--glsl-form", "compute", src]
+    r = matc(*args, text=True)
     # a layer the context lacks is the material's fault (exit 1), as for bake and compile --scene
     assert r.returncode == 1 and "E700" in r.stderr and "--scene" in r.stderr
-    r = subprocess.run(args + ["--scene", str(scene)], capture_output=True, text=True)
+    r = matc(*args, "--scene", scene, text=True)
     assert r.returncode == 0, r.stderr
     assert "s.layer_a = vec3(u);" in r.stdout and "s.layer_c = vec3(0.5);" in r.stdout
     assert "vec4(0.0, 0.0, 2.0, 1.0)" in r.stdout and "vec3(1.0, 0.5, 0.25)" in r.stdout

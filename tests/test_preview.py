@@ -1,12 +1,11 @@
 """matc preview: the sphere, its cut-away, the checker and transparency, files and the CLI."""
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_support import matc
 
 from matc.runtime import preview as pv
 from matc.compiler import compile_paths
@@ -42,8 +41,7 @@ def world_to_pixel(x, y, size):
 
 
 def run_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "matc", *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=120)
+    return matc(*args, cwd=cwd, text=True)
 
 
 # --------------------------------------------------------------------------- geometry

@@ -5,11 +5,10 @@ from __future__ import annotations
 
 import json
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from cli_support import matc
 
 from matc.ir import fragments as ir
 from matc.compiler import compile_paths, emit, lint_paths
@@ -96,8 +95,7 @@ def test_lints_clean(path):
 
 
 def test_lint_command_fails_on_nothing_even_at_warning_level():
-    r = subprocess.run([sys.executable, "-m", "matc", "lint", "--fail-on", "warning", *map(str, FILES)],
-                       capture_output=True, text=True, cwd=ROOT, timeout=120)
+    r = matc("lint", "--fail-on", "warning", *FILES, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
     assert r.stdout == ""
 
@@ -223,8 +221,7 @@ def test_import_common_from_another_directory(tmp_path):
 
 def test_import_through_the_cli_from_another_directory(tmp_path):
     src = _material_using_common(tmp_path)
-    r = subprocess.run([sys.executable, "-m", "matc", "compile", "-t", "json", src.name],
-                       capture_output=True, text=True, cwd=src.parent, timeout=60)
+    r = matc("compile", "-t", "json", src.name, cwd=src.parent, text=True)
     assert r.returncode == 0, r.stderr
     assert "map_u" in r.stdout
 

@@ -2,11 +2,10 @@
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from cli_support import matc
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from matc.ir import fragments as ir
@@ -329,13 +328,12 @@ def test_mutated_vml_never_raises_and_what_it_reads_decompiles(doc, draws):
 def test_cli_lint_and_compile_accept_vml(tmp_path):
     if not SAMPLE_FILES:
         pytest.skip("no samples")
-    r = subprocess.run([sys.executable, "-m", "matc", "compile", "-t", "json", str(SAMPLES / "sphere.vml")],
-                       capture_output=True, text=True)
+    r = matc("compile", "-t", "json", SAMPLES / "sphere.vml", text=True)
     assert r.returncode == 0, r.stderr
     assert "sphere-mat" in r.stdout
     p = tmp_path / "messy.vml"
     p.write_text(MESSY)
-    r = subprocess.run([sys.executable, "-m", "matc", "lint", str(p)], capture_output=True, text=True)
+    r = matc("lint", p, text=True)
     assert r.returncode == 1
     assert f"{p}:25:" in r.stdout and "Traceback" not in r.stdout + r.stderr
 
