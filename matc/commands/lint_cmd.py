@@ -6,9 +6,9 @@ import sys
 import click
 
 from matc import api
-from matc.diagnostics import Severity
+from matc.diagnostics import Severity, exit_status
 from matc.report import FORMATS
-from matc.commands.common import guard_outputs, use_color, write_output
+from matc.commands.common import guard_outputs, show, use_color, write_output
 from matc.commands.options import INPUT_KINDS, color_option, input_kind
 
 FAIL_ON = {"error": Severity.ERROR, "warning": Severity.WARNING, "note": Severity.NOTE, "never": None}
@@ -27,14 +27,24 @@ FAIL_ON = {"error": Severity.ERROR, "warning": Severity.WARNING, "note": Severit
 @click.option("--scene", type=click.Path(dir_okay=False),
               help="A scene file (JSON, see matc-bake(1)): keep only the outputs, sides and alternative "
                    "paths that scene renders, and check its layers and bitmaps.")
+@click.option("--fix", is_flag=True, help="First apply the fixes findings carry (did-you-mean, unused bindings) "
+                                        "to the .mat FILEs, in place; then report what is left.")
+@click.option("--diff", "fix_diff", is_flag=True, help="Change nothing; print a unified diff of what --fix would "
+                                                       "change, and exit 1 if it would change anything.")
 @color_option
-def command(files, fmt, fail_on, out, input_format, color, scene=None):
+def command(files, fmt, fail_on, out, input_format, color, scene=None, fix=False, fix_diff=False):
     """Check material FILEs and report every finding, not just the first.
 
     Exit status: 0 clean, 1 findings at or above --fail-on, 2 usage or I/O
     trouble.
     """
     guard_outputs([out], [*files, scene])
+    if fix or fix_diff:
+        from matc.commands.lint_fix import fix_files
+        changed, trouble = fix_files(files, show_diff=fix_diff, input_format=input_kind(input_format))
+        show(trouble, color)
+        if fix_diff or trouble:
+            raise SystemExit(exit_status(trouble, findings=changed))
     res = api.lint(files, input_format=input_kind(input_format), scene=scene)
     diags = res.diagnostics
     if fmt == "text":
