@@ -188,6 +188,12 @@ def _bad_name(name: str) -> Optional[str]:
     return None
 
 
+def resolve_import(name: str, importer: str) -> tuple[Optional[Path], str]:
+    """The file ``import "name"`` in the file ``importer`` reads, or None and
+    why not (the rules of load_source, for editors that follow an import)."""
+    return _resolve_import(name, importer, _Imports(importer))
+
+
 def _resolve_import(name: str, importer: str, graph: _Imports) -> tuple[Optional[Path], str]:
     """The file ``import "name"`` in ``importer`` reads, or None and why not.
 

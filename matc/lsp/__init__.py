@@ -1,0 +1,1 @@
+"""The language server (``matc lsp``): matc's front end, lint and formatter for editors."""

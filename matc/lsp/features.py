@@ -1,0 +1,505 @@
+"""The language server's answers, from an Index and the document's text:
+hover, completion, definitions, references, rename, symbols, folding.
+
+Each function takes positions in matc's terms (1-based line, column in
+characters) and returns lsprotocol values; matc.lsp.server converts the
+protocol's positions (0-based, UTF-16) at the edge, with Lines.
+"""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Optional
+
+from lsprotocol import types as T
+from pygls.uris import from_fs_path
+
+from matc.frontend import ast as A
+from matc.frontend.builtins import (BUILTINS, CANONICAL_WORDS, CONSTANT_NAMES, ENUM_WORDS, OUTPUT_PARAMS, REQUIRED,
+                                    Builtin, Param)
+from matc.frontend.loader import stdlib_dirs
+from matc.ir.fragments import OUTPUT_LABELS, Geometry, Span, Texture
+from matc.lsp.index import BINDING, FUNCTION, IMPORTED, MATERIAL, PARAMETER, Index, Symbol
+from matc.passes.lint import BITMAP_LAYERS, GEOMETRY_LAYERS
+
+KEYWORDS = ("material", "fn", "import", "output")
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+
+
+# --------------------------------------------------------------------------- positions
+
+class Lines:
+    """A text's lines, to convert matc columns (characters) to the protocol's
+    (UTF-16 code units) and back."""
+
+    def __init__(self, text: str):
+        self.lines = text.split("\n")
+
+    def _line(self, line: int) -> str:
+        return self.lines[line - 1] if 1 <= line <= len(self.lines) else ""
+
+    def position(self, line: int, col: int) -> T.Position:
+        s = self._line(line)[:max(col - 1, 0)]
+        units = len(s) if s.isascii() else len(s.encode("utf-16-le")) // 2
+        return T.Position(line=max(line - 1, 0), character=units)
+
+    def range(self, span: Span) -> T.Range:
+        return T.Range(self.position(span.line, span.col), self.position(span.end_line, span.end_col))
+
+    def column(self, pos: T.Position) -> tuple[int, int]:
+        """The protocol position as matc's (line, col)."""
+        s = self._line(pos.line + 1)
+        if s.isascii():
+            return pos.line + 1, min(pos.character, len(s)) + 1
+        units = 0
+        for i, ch in enumerate(s):
+            if units >= pos.character:
+                return pos.line + 1, i + 1
+            units += 2 if ord(ch) > 0xFFFF else 1
+        return pos.line + 1, len(s) + 1
+
+
+_OTHER_FILES: dict[str, Lines] = {}
+
+
+def _lines_of(path: str, here: str, lines: Lines) -> Lines:
+    if path == here:
+        return lines
+    got = _OTHER_FILES.get(path)
+    if got is None:
+        try:
+            got = Lines(Path(path).read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError):
+            got = Lines("")
+        _OTHER_FILES[path] = got
+    return got
+
+
+def uri_of(path: str) -> str:
+    return from_fs_path(str(Path(path).resolve())) or path
+
+
+def location(span: Span, here: str, lines: Lines) -> T.Location:
+    return T.Location(uri_of(span.file), _lines_of(span.file, here, lines).range(span))
+
+
+# --------------------------------------------------------------------------- words
+
+_KIND_WORDS = {"frag": "any expression (a fragment link)", "const": "a constant colour",
+               "num": "a constant number", "str": "a string", "node": "a node id, or none",
+               "bool": "true or false", "list16": "a list of 16 constant numbers, row-major"}
+
+
+def _ranges() -> dict:
+    # The ranges the validator enforces (E208), in its own words.
+    from matc.passes.validate import _RANGES
+    return {name: words for name, (_, words) in _RANGES.items()}
+
+
+def kind_words(p: Param) -> str:
+    if p.kind.startswith("enum:"):
+        return "one of " + ", ".join(ENUM_WORDS[p.kind[5:]])
+    return _KIND_WORDS.get(p.kind, p.kind)
+
+
+def _default_text(p: Param) -> Optional[str]:
+    d = p.default
+    if d is REQUIRED:
+        return None
+    if d is None:
+        return "none"
+    if isinstance(d, bool):
+        return "true" if d else "false"
+    if isinstance(d, str):
+        return d if p.kind.startswith("enum:") else f'"{d}"'
+    if isinstance(d, tuple):
+        return "rgb(" + ", ".join(f"{x:g}" for x in d) + ")"
+    return f"{d:g}"
+
+
+def signature(b: Builtin) -> str:
+    parts = []
+    for p in b.params:
+        d = _default_text(p)
+        parts.append(p.name if d is None else f"{p.name}: {d}")
+    return f"{b.name}({', '.join(parts)})" + (" { position: colour ... }" if b.block else "")
+
+
+def builtin_markdown(b: Builtin) -> str:
+    ranges = _ranges()
+    rows = ["| parameter | takes | default | range |", "|---|---|---|---|"]
+    for p in b.params:
+        name = p.name + (f" ({', '.join(p.aliases)})" if p.aliases else "")
+        rows.append(f"| `{name}` | {kind_words(p)} | {_default_text(p) or 'required'} | "
+                    f"{ranges.get(p.name, '')} |")
+    body = "\n".join(rows) if b.params else "No parameters."
+    return f"```matc\n{signature(b)}\n```\n{b.summary}\n\n{body}"
+
+
+def _param_markdown(owner: str, p: Param) -> str:
+    rng = _ranges().get(p.name)
+    d = _default_text(p)
+    return (f"`{p.name}`: parameter of `{owner}`: {kind_words(p)}" + (f"; default {d}" if d else "; required")
+            + (f"; {rng}" if rng else ""))
+
+
+# --------------------------------------------------------------------------- hover
+
+def _source(span: Span, lines: Lines, limit: int = 200) -> str:
+    if span.line == span.end_line:
+        s = lines._line(span.line)[span.col - 1: span.end_col - 1]
+    else:
+        s = "\n".join([lines._line(span.line)[span.col - 1:]]
+                      + [lines._line(n) for n in range(span.line + 1, span.end_line)]
+                      + [lines._line(span.end_line)[:span.end_col - 1]])
+    return s if len(s) <= limit else s[:limit] + " ..."
+
+
+def _fmt_triple(v) -> str:
+    if v[0] == v[1] == v[2] or (v[0] != v[0] and v[1] != v[1] and v[2] != v[2]):
+        return repr(v[0])
+    return "rgb(" + ", ".join(repr(x) for x in v) + ")"
+
+
+def binding_facts(loaded, material: str, name: str) -> list[str]:
+    """What the lowered graph says of a binding: its folded value, the layers
+    and bitmaps it reads."""
+    from matc.passes.fold import known_constants
+    from matc.passes.prune import reachable
+    m = next((m for m in getattr(loaded, "materials", ()) if m.name == material), None)
+    b = m and next((b for b in m.bindings if b.name == name), None)
+    if b is None or not isinstance(b.fragment, int) or b.fragment not in m.fragments:
+        return []
+    out = []
+    value = known_constants(m).get(b.fragment)
+    if value is not None:
+        out.append(f"constant value: `{_fmt_triple(value)}`")
+    layers, bitmaps = [], []
+    for fid in sorted(reachable(m, [b.fragment])):
+        f = m.fragments.get(fid)
+        if isinstance(f, (Geometry, Texture)):
+            layers += [x for x in (f.layer_r, f.layer_g, f.layer_b) if isinstance(x, str) and x]
+        if isinstance(f, Texture):
+            bitmaps.append(f.bitmap)
+    if layers:
+        out.append("reads layers: " + ", ".join(f"`{x}`" for x in dict.fromkeys(layers)))
+    if bitmaps:
+        out.append("reads bitmaps: " + ", ".join(f"node {x}" for x in dict.fromkeys(bitmaps)))
+    return out
+
+
+def hover(index: Index, lines: Lines, line: int, col: int, loaded=None) -> Optional[T.Hover]:
+    occ = index.at(line, col)
+    if occ is None:
+        return None
+    text = _hover_text(index, lines, occ, loaded)
+    if text is None:
+        return None
+    return T.Hover(T.MarkupContent(T.MarkupKind.Markdown, text), lines.range(occ.span))
+
+
+def _hover_text(index, lines, occ, loaded) -> Optional[str]:
+    node, sym = occ.node, occ.symbol
+    if isinstance(node, A.ImportDecl):
+        target = dict((id(d), t) for d, t in index.imports).get(id(node))
+        return f"import of `{target}`" if target else f'"{node.path}" cannot be found'
+    if isinstance(node, A.Arg):                 # a keyword argument's name
+        call = next((c for c in index.calls if node in c.args), None)
+        b = BUILTINS.get(call.func) if call else None
+        p = b and next((p for p in b.params if node.keyword in (p.name, *p.aliases)), None)
+        if p is not None:
+            return _param_markdown(b.name + "()", p)
+        if call is not None and call.func in index.functions:
+            return f"argument `{node.keyword}` of `{call.func}`"
+        return None
+    if isinstance(node, A.Call) and sym is None:
+        b = BUILTINS.get(node.func)
+        return builtin_markdown(b) if b else f"`{node.func}` is neither a fragment nor a function"
+    if sym is None:
+        return _word_text(occ.name)
+    if sym.kind == FUNCTION:
+        fn = sym.decl
+        where = "" if fn.span.file == index.path else f"\n\nfrom `{fn.span.file}`"
+        body = _source(fn.span, _lines_of(fn.span.file, index.path, lines))
+        return f"```matc\nfn {body}\n```\nfunction, expands inline{where}"
+    if sym.kind == PARAMETER:
+        return f"parameter `{sym.name}` of function `{sym.decl.name}`"
+    if sym.kind == BINDING:
+        facts = binding_facts(loaded, sym.scope.name, sym.name) if loaded is not None else []
+        return "\n\n".join([f"```matc\n{_source(sym.decl.span, lines)}\n```",
+                            f"binding in material `{sym.scope.name}`", *facts])
+    if sym.kind == MATERIAL:
+        m = sym.decl
+        outs = [o.label for o in m.members if isinstance(o, A.OutputDecl)]
+        n = sum(isinstance(o, A.Binding) for o in m.members)
+        return f"material `{m.name}`: {n} binding{'s' if n != 1 else ''}, outputs: {', '.join(outs) or 'none'}"
+    return None
+
+
+def _word_text(word: str) -> Optional[str]:
+    if word in CONSTANT_NAMES:
+        return f"`{word}`: the constant {CONSTANT_NAMES[word]!r} (all three channels)"
+    kinds = [k for k, words in ENUM_WORDS.items() if word in words]
+    if kinds:
+        k = kinds[0]
+        return (f"`{word}`: {k.replace('_', ' ')} value {int(ENUM_WORDS[k][word])} "
+                f"(`{CANONICAL_WORDS[k][ENUM_WORDS[k][word]]}`)")
+    if word in ("true", "false", "none"):
+        return f"`{word}`"
+    return None
+
+
+# --------------------------------------------------------------------------- definition, references, rename
+
+def definition(index: Index, lines: Lines, line: int, col: int) -> Optional[list[T.Location]]:
+    occ = index.at(line, col)
+    if occ is None:
+        return None
+    if isinstance(occ.node, A.ImportDecl):
+        target = dict((id(d), t) for d, t in index.imports).get(id(occ.node))
+        if target is None:
+            return None
+        return [T.Location(uri_of(str(target)), T.Range(T.Position(0, 0), T.Position(0, 0)))]
+    if occ.symbol is None:
+        return None
+    return [location(occ.symbol.span, index.path, lines)]
+
+
+def references(index: Index, lines: Lines, line: int, col: int, declaration: bool) -> Optional[list[T.Location]]:
+    occ = index.at(line, col)
+    if occ is None or occ.symbol is None:
+        return None
+    sym = occ.symbol
+    out = [location(o.span, index.path, lines) for o in index.references(sym)
+           if declaration or o.span != sym.span]
+    if declaration and sym.span.file != index.path:
+        out.insert(0, location(sym.span, index.path, lines))
+    return out
+
+
+def rename_target(index: Index, line: int, col: int) -> Optional[Symbol]:
+    """The symbol a rename at the cursor renames: a binding, parameter or
+    function of this file (an imported function is another file's to rename)."""
+    occ = index.at(line, col)
+    sym = occ.symbol if occ else None
+    if sym is None or sym.kind not in (BINDING, PARAMETER, FUNCTION) or sym.span.file != index.path:
+        return None
+    return sym
+
+
+def rename(index: Index, lines: Lines, uri: str, line: int, col: int, new: str) -> Optional[T.WorkspaceEdit]:
+    sym = rename_target(index, line, col)
+    if sym is None:
+        return None
+    if not _NAME.match(new) or new in KEYWORDS or new in BUILTINS:
+        raise ValueError(f"'{new}' cannot name a {sym.kind}")
+    edits = [T.TextEdit(lines.range(o.span), new) for o in index.references(sym)]
+    return T.WorkspaceEdit(changes={uri: edits})
+
+
+# --------------------------------------------------------------------------- symbols, folding
+
+def document_symbols(index: Index, lines: Lines) -> list[T.DocumentSymbol]:
+    out = []
+    for item in index.module.items if index.module else ():
+        r = lines.range(item.span)
+        if isinstance(item, A.ImportDecl):
+            out.append(T.DocumentSymbol(item.path, T.SymbolKind.Module, r, r, detail="import"))
+        elif isinstance(item, A.FnDecl):
+            sel = lines.range(item.name_span)
+            out.append(T.DocumentSymbol(item.name, T.SymbolKind.Function, r, sel,
+                                        detail=f"fn {item.name}({', '.join(n for n, _ in item.params)})"))
+        elif isinstance(item, A.MaterialDecl):
+            kids = []
+            for m in item.members:
+                if isinstance(m, A.Binding):
+                    kids.append(T.DocumentSymbol(m.name, T.SymbolKind.Variable, lines.range(m.span),
+                                                 lines.range(m.name_span), detail="binding"))
+                else:
+                    kids.append(T.DocumentSymbol(m.label, T.SymbolKind.Event, lines.range(m.span),
+                                                 lines.range(m.label_span), detail="output"))
+            out.append(T.DocumentSymbol(item.name, T.SymbolKind.Class, r, lines.range(item.name_span),
+                                        detail="material", children=kids))
+    return out
+
+
+def folding_ranges(index: Index) -> list[T.FoldingRange]:
+    out = []
+    module = index.module
+    if module is None:
+        return out
+    spans = [i.span for i in module.items if not isinstance(i, A.ImportDecl)]
+    spans += [c.span for c in index.calls]
+    for s in sorted(set((s.line, s.end_line) for s in spans)):
+        if s[1] > s[0]:
+            out.append(T.FoldingRange(start_line=s[0] - 1, end_line=s[1] - 1))
+    run: list[int] = []
+    for c in module.comments + [None]:
+        if c is not None and run and c.span.line == run[-1] + 1:
+            run.append(c.span.line)
+            continue
+        if len(run) > 1:
+            out.append(T.FoldingRange(start_line=run[0] - 1, end_line=run[-1] - 1,
+                                      kind=T.FoldingRangeKind.Comment))
+        run = [c.span.line] if c is not None else []
+    return out
+
+
+# --------------------------------------------------------------------------- completion
+
+def _call_context(text: str, offset: int):
+    """(name of the call the cursor is in, 'output' when it is an output,
+    index of the argument, keyword of that argument, inside a string) from
+    the text alone: a file being typed need not parse."""
+    line_start = text.rfind("\n", 0, offset) + 1
+    in_string = _in_string(text[line_start:offset])
+    depth, commas, i = 0, 0, offset - 1
+    lo = max(0, offset - 20000)
+    arg_start = offset
+    while i >= lo:
+        ch = text[i]
+        if ch in ")]}":
+            depth += 1
+        elif ch in "([{":
+            if depth == 0:
+                if ch != "(":
+                    return None, False, 0, None, in_string
+                m = re.search(r"([A-Za-z_][A-Za-z0-9_]*)\s*\Z", text[max(lo, i - 100):i])
+                if m is None:
+                    return None, False, 0, None, in_string
+                before = text[max(lo, i - 100 - 10):i - len(m.group(0))]
+                is_output = bool(re.search(r"\boutput\s*\Z", before))
+                kw = re.match(r"\s*([A-Za-z_][A-Za-z0-9_]*)\s*:", text[arg_start:offset])
+                return m.group(1), is_output, commas, kw.group(1) if kw else None, in_string
+            depth -= 1
+        elif ch == "," and depth == 0:
+            if commas == 0:
+                arg_start = i + 1
+            commas += 1
+        i -= 1
+    return None, False, 0, None, in_string
+
+
+def _in_string(before: str) -> bool:
+    quotes, i = 0, 0
+    while i < len(before):
+        ch = before[i]
+        if ch == "\\" and quotes % 2:
+            i += 2
+            continue
+        if ch == '"':
+            quotes += 1
+        elif ch == "#" and quotes % 2 == 0 and not re.match(r"#[0-9a-fA-F]{6}", before[i:]):
+            return False
+        i += 1
+    return quotes % 2 == 1
+
+
+def _item(label, kind, detail=None, doc=None, sort="5", insert=None, edits=None) -> T.CompletionItem:
+    return T.CompletionItem(label=label, kind=kind, detail=detail, sort_text=f"{sort}{label}",
+                            documentation=T.MarkupContent(T.MarkupKind.Markdown, doc) if doc else None,
+                            insert_text=insert, additional_text_edits=edits)
+
+
+def stdlib_functions() -> list[tuple[str, A.FnDecl]]:
+    """(file name, function) for every function of the stdlib directories."""
+    out = []
+    for d in stdlib_dirs():
+        for p in sorted(d.glob("*.mat")):
+            mod = IMPORTED.module(p)
+            for item in mod.items if mod else ():
+                if isinstance(item, A.FnDecl):
+                    out.append((p.name, item))
+    return out
+
+
+_BOUND = re.compile(r"^[ \t]*([A-Za-z_][A-Za-z0-9_]*)[ \t]*=", re.M)
+_TOP = re.compile(r"^(?:material|fn|import)\b", re.M)
+
+
+def _typed_bindings(text: str, scope: A.MaterialDecl) -> list[str]:
+    """Names bound in the material's text, read line by line: a material being
+    typed may have lost bindings to the parser's recovery."""
+    from matc.fixes import line_starts, offset
+    a = offset(line_starts(text), text, scope.span.line, 1)
+    top = _TOP.search(text, a + 1)
+    return _BOUND.findall(text, a, top.start() if top else len(text))
+
+
+def completion(index: Index, text: str, offset: int, line: int, col: int) -> list[T.CompletionItem]:
+    func, is_output, arg_i, keyword, in_string = _call_context(text, offset)
+    if in_string:
+        return _string_items(text, offset, func, arg_i, keyword)
+    items: list[T.CompletionItem] = []
+    params = OUTPUT_PARAMS if is_output else (BUILTINS[func].params if func in BUILTINS else None)
+    if params is not None and keyword is None:
+        given = set(re.findall(r"([A-Za-z_][A-Za-z0-9_]*)\s*:", _args_text(text, offset)))
+        for p in params:
+            if p.name not in given:
+                items.append(_item(f"{p.name}:", T.CompletionItemKind.Property, kind_words(p),
+                                   sort="1", insert=f"{p.name}: "))
+        p = params[arg_i] if arg_i < len(params) else None
+    else:
+        p = next((p for p in params or () if keyword in (p.name, *p.aliases)), None)
+    if p is not None and p.kind.startswith("enum:"):
+        for w in ENUM_WORDS[p.kind[5:]]:
+            items.append(_item(w, T.CompletionItemKind.EnumMember, f"{p.kind[5:]} value", sort="0"))
+    elif p is not None and p.kind == "bool":
+        items += [_item(w, T.CompletionItemKind.Keyword, sort="0") for w in ("true", "false")]
+    if re.search(r"\boutput\s+[A-Za-z_]*\Z", text[max(0, offset - 40):offset]):
+        return [_item(w, T.CompletionItemKind.Event, "output label", sort="0") for w in OUTPUT_LABELS]
+    items += _name_items(index, text, line, col)
+    return items
+
+
+def _args_text(text: str, offset: int) -> str:
+    start = text.rfind("(", 0, offset)
+    return text[start + 1:offset] if start >= 0 else ""
+
+
+def _string_items(text, offset, func, arg_i, keyword) -> list[T.CompletionItem]:
+    if func is None and re.search(r'\bimport\s+"[^"]*\Z', text[max(0, offset - 300):offset]):
+        names = sorted({p.name for d in stdlib_dirs() for p in d.glob("*.mat")})
+        return [_item(n, T.CompletionItemKind.File, "stdlib", sort="0") for n in names]
+    b = BUILTINS.get(func or "")
+    if b is None or b.name not in ("geometry", "texture"):
+        return []
+    p = next((p for p in b.params if keyword in (p.name, *p.aliases)), None) if keyword else (
+        b.params[arg_i] if arg_i < len(b.params) else None)
+    if p is None or not p.name.startswith("layer_"):
+        return []
+    known = GEOMETRY_LAYERS if b.name == "geometry" else BITMAP_LAYERS
+    return [_item(n, T.CompletionItemKind.Value, "conventional layer name", sort="0") for n in known]
+
+
+def _name_items(index: Index, text: str, line: int, col: int) -> list[T.CompletionItem]:
+    items = []
+    for b in BUILTINS.values():
+        items.append(_item(b.name, T.CompletionItemKind.Function, signature(b), builtin_markdown(b), sort="4"))
+    for name, sym in index.functions.items():
+        fn = sym.decl
+        items.append(_item(name, T.CompletionItemKind.Function,
+                           f"fn {name}({', '.join(n for n, _ in fn.params)})", sort="3"))
+    imported = set(index.functions)
+    have_line = 0
+    for file, fn in stdlib_functions():
+        if fn.name in imported or fn.name in BUILTINS:
+            continue
+        imported.add(fn.name)
+        edit = T.TextEdit(T.Range(T.Position(have_line, 0), T.Position(have_line, 0)), f'import "{file}"\n')
+        items.append(_item(fn.name, T.CompletionItemKind.Function,
+                           f"fn {fn.name}({', '.join(n for n, _ in fn.params)}) from {file}", sort="5",
+                           edits=[edit]))
+    scope = index.enclosing(line, col)
+    if isinstance(scope, A.MaterialDecl):
+        names = [m.name for m in scope.members if isinstance(m, A.Binding)] + _typed_bindings(text, scope)
+        for name in dict.fromkeys(names):
+            items.append(_item(name, T.CompletionItemKind.Variable, "binding", sort="2"))
+        items.append(_item("output", T.CompletionItemKind.Keyword, sort="7"))
+    elif isinstance(scope, A.FnDecl):
+        for n, _ in scope.params:
+            items.append(_item(n, T.CompletionItemKind.Variable, "parameter", sort="2"))
+    else:
+        items += [_item(k, T.CompletionItemKind.Keyword, sort="7") for k in ("material", "fn", "import")]
+    items += [_item(n, T.CompletionItemKind.Constant, "constant", sort="6") for n in CONSTANT_NAMES]
+    return items

@@ -1,0 +1,357 @@
+"""``matc lint``, ``matc fmt`` and the front end as a Language Server over
+stdio (pygls and lsprotocol).
+
+Every use of the compiler runs on one worker thread: the parser keeps
+per-parse state at module level, so two parses must never overlap, and the
+event loop stays free to read the next message (a cancel, an edit) while a
+3 MB file is linted.  Diagnostics are published DEBOUNCE_S after the last
+edit, for the version they were computed from; a newer edit meanwhile
+discards them.  A request that fails answers nothing (and logs why), and the
+server goes on.
+"""
+from __future__ import annotations
+
+import asyncio
+import bisect
+import functools
+import logging
+import traceback
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+from lsprotocol import types as T
+from pygls.lsp.server import LanguageServer
+from pygls.uris import to_fs_path
+
+from matc import __version__
+from matc.diagnostics import MatcError, Severity
+from matc.fixes import fixes_for, line_starts
+from matc.lsp import features as F
+from matc.lsp.index import build_index
+
+#: Seconds between the last edit and the lint it starts.
+DEBOUNCE_S = 0.15
+_SEVERITY = {Severity.ERROR: T.DiagnosticSeverity.Error, Severity.WARNING: T.DiagnosticSeverity.Warning,
+             Severity.NOTE: T.DiagnosticSeverity.Information}
+log = logging.getLogger("matc.lsp")
+
+
+def doc_path(uri: str) -> str:
+    """The file a document is (its imports are found beside it); a document
+    that is no file (untitled:) is named by its URI."""
+    path = to_fs_path(uri) if uri.startswith("file:") else None
+    return path or uri
+
+
+class State:
+    """What the server knows of one open document, for one version."""
+
+    def __init__(self, version, text: str, path: str):
+        self.version, self.text, self.path = version, text, path
+        self.lines = F.Lines(text)
+        self.diagnostics: list = []         # matc's, as last published
+        self._index = None
+        self._loaded = None
+
+    @property
+    def index(self):
+        if self._index is None:
+            self._index = build_index(self.text, self.path)
+        return self._index
+
+    @property
+    def loaded(self):
+        if self._loaded is None:
+            from matc.frontend.loader import load_source
+            from matc.system.deep import run_deep
+            self._loaded = run_deep(load_source, self.text, self.path)
+        return self._loaded
+
+    def is_source(self) -> bool:
+        return Path(self.path).suffix.lower() not in (".vml", ".xml", ".json", ".bin", ".bytes", ".verse")
+
+
+class MatcServer(LanguageServer):
+    def __init__(self):
+        super().__init__("matc", __version__, text_document_sync_kind=T.TextDocumentSyncKind.Incremental)
+        self.worker = ThreadPoolExecutor(1, thread_name_prefix="matc-lsp")
+        self.pending: dict[str, asyncio.Task] = {}
+        self.states: dict[str, State] = {}
+
+    def state(self, uri: str) -> State:
+        """The state of the document's current text (made on the worker thread)."""
+        doc = self.workspace.get_text_document(uri)
+        got = self.states.get(uri)
+        if got is None or got.version != doc.version or got.text != doc.source:
+            got = State(doc.version, doc.source, doc_path(uri))
+            if uri in self.states:
+                got.diagnostics = self.states[uri].diagnostics
+            self.states[uri] = got
+        return got
+
+    async def on_worker(self, fn, *args):
+        return await asyncio.get_running_loop().run_in_executor(self.worker, functools.partial(fn, *args))
+
+    def schedule_lint(self, uri: str, delay: float):
+        old = self.pending.pop(uri, None)
+        if old is not None:
+            old.cancel()
+        self.pending[uri] = asyncio.get_running_loop().create_task(self.lint_later(uri, delay))
+
+    async def lint_later(self, uri: str, delay: float):
+        try:
+            await asyncio.sleep(delay)
+            doc = self.workspace.get_text_document(uri)
+            version, text = doc.version, doc.source
+            diags = await self.on_worker(_lint, text, doc_path(uri))
+            doc = self.workspace.get_text_document(uri)
+            if doc.version != version or uri not in self.open_uris():
+                return
+            self.states.pop(uri, None)
+            st = await self.on_worker(self.state, uri)
+            st.diagnostics = diags
+            self.text_document_publish_diagnostics(T.PublishDiagnosticsParams(
+                uri, [to_lsp(d, st) for d in diags], version=version))
+        except asyncio.CancelledError:
+            pass
+        except Exception:       # a lint that fails must not end the server
+            log_failure(self, "diagnostics")
+
+    def open_uris(self):
+        return self.workspace.text_documents.keys()
+
+
+def _lint(text: str, path: str) -> list:
+    from matc import api
+    from matc.system.inputs import Source
+    res = api.lint(Source(text, path))
+    return [d for d in res.diagnostics if d.span is None or d.span.file == path]
+
+
+def to_lsp(d, st: State) -> T.Diagnostic:
+    rng = st.lines.range(d.span) if d.span else T.Range(T.Position(0, 0), T.Position(0, 0))
+    related = [T.DiagnosticRelatedInformation(F.location(n.span, st.path, st.lines), n.message)
+               for n in d.notes if n.span is not None]
+    return T.Diagnostic(rng, d.message, severity=_SEVERITY[d.level], code=d.code, source="matc",
+                        related_information=related or None)
+
+
+def log_failure(ls: LanguageServer, what: str):
+    text = traceback.format_exc()
+    log.error("%s failed: %s", what, text)
+    try:
+        ls.window_log_message(T.LogMessageParams(T.MessageType.Error, f"matc lsp: {what} failed:\n{text}"))
+    except Exception:
+        pass
+
+
+server = MatcServer()
+
+
+def guarded(what: str):
+    """A request handler that answers None instead of failing."""
+    def wrap(fn):
+        @functools.wraps(fn)
+        async def run(ls: MatcServer, params):
+            try:
+                return await fn(ls, params)
+            except ValueError as e:         # the client asked for something impossible (a bad new name)
+                from pygls.exceptions import JsonRpcInvalidParams
+                raise JsonRpcInvalidParams(str(e)) from None
+            except Exception:
+                log_failure(ls, what)
+                return None
+        return run
+    return wrap
+
+
+@server.feature(T.TEXT_DOCUMENT_DID_OPEN)
+async def did_open(ls: MatcServer, params: T.DidOpenTextDocumentParams):
+    ls.schedule_lint(params.text_document.uri, 0)
+
+
+@server.feature(T.TEXT_DOCUMENT_DID_CHANGE)
+async def did_change(ls: MatcServer, params: T.DidChangeTextDocumentParams):
+    ls.schedule_lint(params.text_document.uri, DEBOUNCE_S)
+
+
+@server.feature(T.TEXT_DOCUMENT_DID_SAVE)
+async def did_save(ls: MatcServer, params: T.DidSaveTextDocumentParams):
+    ls.schedule_lint(params.text_document.uri, 0)    # an import beside it may have changed too
+
+
+@server.feature(T.TEXT_DOCUMENT_DID_CLOSE)
+async def did_close(ls: MatcServer, params: T.DidCloseTextDocumentParams):
+    uri = params.text_document.uri
+    task = ls.pending.pop(uri, None)
+    if task is not None:
+        task.cancel()
+    ls.states.pop(uri, None)
+    ls.text_document_publish_diagnostics(T.PublishDiagnosticsParams(uri, []))
+
+
+def _source_state(ls: MatcServer, uri: str):
+    st = ls.state(uri)
+    return st if st.is_source() else None
+
+
+def _at(st: State, pos: T.Position):
+    return st.lines.column(pos)
+
+
+@server.feature(T.TEXT_DOCUMENT_HOVER)
+@guarded("hover")
+async def hover(ls: MatcServer, params: T.HoverParams):
+    def work():
+        st = _source_state(ls, params.text_document.uri)
+        if st is None:
+            return None
+        line, col = _at(st, params.position)
+        occ = st.index.at(line, col)
+        loaded = st.loaded if occ is not None and occ.symbol is not None and occ.symbol.kind == "binding" else None
+        return F.hover(st.index, st.lines, line, col, loaded)
+    return await ls.on_worker(work)
+
+
+@server.feature(T.TEXT_DOCUMENT_DEFINITION)
+@guarded("definition")
+async def definition(ls: MatcServer, params: T.DefinitionParams):
+    def work():
+        st = _source_state(ls, params.text_document.uri)
+        return st and F.definition(st.index, st.lines, *_at(st, params.position))
+    return await ls.on_worker(work)
+
+
+@server.feature(T.TEXT_DOCUMENT_REFERENCES)
+@guarded("references")
+async def references(ls: MatcServer, params: T.ReferenceParams):
+    def work():
+        st = _source_state(ls, params.text_document.uri)
+        return st and F.references(st.index, st.lines, *_at(st, params.position),
+                                   params.context.include_declaration)
+    return await ls.on_worker(work)
+
+
+@server.feature(T.TEXT_DOCUMENT_PREPARE_RENAME)
+@guarded("prepareRename")
+async def prepare_rename(ls: MatcServer, params: T.PrepareRenameParams):
+    def work():
+        st = _source_state(ls, params.text_document.uri)
+        if st is None:
+            return None
+        line, col = _at(st, params.position)
+        sym = F.rename_target(st.index, line, col)
+        return st.lines.range(st.index.at(line, col).span) if sym else None
+    return await ls.on_worker(work)
+
+
+@server.feature(T.TEXT_DOCUMENT_RENAME)
+@guarded("rename")
+async def rename(ls: MatcServer, params: T.RenameParams):
+    def work():
+        st = _source_state(ls, params.text_document.uri)
+        return st and F.rename(st.index, st.lines, params.text_document.uri, *_at(st, params.position),
+                               params.new_name)
+    return await ls.on_worker(work)
+
+
+@server.feature(T.TEXT_DOCUMENT_COMPLETION, T.CompletionOptions(trigger_characters=["(", ",", ":", '"', " "]))
+@guarded("completion")
+async def completion(ls: MatcServer, params: T.CompletionParams):
+    def work():
+        st = _source_state(ls, params.text_document.uri)
+        if st is None:
+            return None
+        line, col = _at(st, params.position)
+        offset = line_starts(st.text)[line - 1] + col - 1 if line - 1 < len(st.lines.lines) else len(st.text)
+        return T.CompletionList(is_incomplete=False, items=F.completion(st.index, st.text, offset, line, col))
+    return await ls.on_worker(work)
+
+
+@server.feature(T.TEXT_DOCUMENT_DOCUMENT_SYMBOL)
+@guarded("documentSymbol")
+async def document_symbol(ls: MatcServer, params: T.DocumentSymbolParams):
+    def work():
+        st = _source_state(ls, params.text_document.uri)
+        return st and F.document_symbols(st.index, st.lines)
+    return await ls.on_worker(work)
+
+
+@server.feature(T.TEXT_DOCUMENT_FOLDING_RANGE)
+@guarded("foldingRange")
+async def folding_range(ls: MatcServer, params: T.FoldingRangeParams):
+    def work():
+        st = _source_state(ls, params.text_document.uri)
+        return st and F.folding_ranges(st.index)
+    return await ls.on_worker(work)
+
+
+@server.feature(T.TEXT_DOCUMENT_FORMATTING)
+@guarded("formatting")
+async def formatting(ls: MatcServer, params: T.DocumentFormattingParams):
+    def work():
+        from matc.frontend.format import format_source
+        st = _source_state(ls, params.text_document.uri)
+        if st is None:
+            return None
+        try:
+            new = format_source(st.text, st.path)
+        except MatcError:           # syntax errors: matc fmt leaves such a file as it is
+            return None
+        if new == st.text:
+            return []
+        return [T.TextEdit(_whole(st), new)]
+    return await ls.on_worker(work)
+
+
+def _whole(st: State) -> T.Range:
+    last = st.lines.lines[-1]
+    return T.Range(T.Position(0, 0), st.lines.position(len(st.lines.lines), len(last) + 1))
+
+
+def _edit_range(st: State, starts, a: int, b: int) -> T.Range:
+    def pos(off):
+        i = bisect.bisect_right(starts, off) - 1
+        return st.lines.position(i + 1, off - starts[i] + 1)
+    return T.Range(pos(a), pos(b))
+
+
+def _overlaps(r: T.Range, s: T.Range) -> bool:
+    return (r.start.line, r.start.character) <= (s.end.line, s.end.character) and \
+        (s.start.line, s.start.character) <= (r.end.line, r.end.character)
+
+
+@server.feature(T.TEXT_DOCUMENT_CODE_ACTION, T.CodeActionOptions(
+    code_action_kinds=[T.CodeActionKind.QuickFix, T.CodeActionKind.SourceFixAll]))
+@guarded("codeAction")
+async def code_action(ls: MatcServer, params: T.CodeActionParams):
+    def work():
+        uri = params.text_document.uri
+        st = _source_state(ls, uri)
+        if st is None:
+            return None
+        fixes = fixes_for(st.diagnostics, st.text, st.path, st.index.module)
+        starts = line_starts(st.text)
+        actions = []
+        for fx in fixes:
+            lsp_diag = to_lsp(fx.diagnostic, st)
+            if not _overlaps(lsp_diag.range, params.range):
+                continue
+            edits = [T.TextEdit(_edit_range(st, starts, e.start, e.end), e.new) for e in fx.edits]
+            actions.append(T.CodeAction(fx.title, kind=T.CodeActionKind.QuickFix, diagnostics=[lsp_diag],
+                                        is_preferred=True, edit=T.WorkspaceEdit(changes={uri: edits})))
+        if fixes:
+            from matc.fixes import apply_edits
+            new = apply_edits(st.text, [e for fx in fixes for e in fx.edits])
+            actions.append(T.CodeAction("Fix all matc findings", kind=T.CodeActionKind.SourceFixAll,
+                                        edit=T.WorkspaceEdit(changes={uri: [T.TextEdit(_whole(st), new)]})))
+        only = params.context.only
+        if only:
+            actions = [a for a in actions if any(a.kind == k or a.kind.startswith(k + ".") for k in only)]
+        return actions
+    return await ls.on_worker(work)
+
+
+def serve() -> None:
+    """Answer the client on standard input and output until it says exit."""
+    server.start_io()

@@ -1,0 +1,277 @@
+"""matc lsp end to end: a real client (pytest-lsp) starts `python -m matc lsp`
+and talks to it over stdio."""
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest_lsp = pytest.importorskip("pytest_lsp")
+from lsprotocol import types as T  # noqa: E402
+from pygls.uris import from_fs_path  # noqa: E402
+from pytest_lsp import ClientServerConfig, LanguageClient  # noqa: E402
+
+import matc  # noqa: E402
+from matc.frontend.format import format_source  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+pytestmark = pytest.mark.asyncio(loop_scope="module")
+
+LIB = "fn tint(x, c) = x * c\n"
+MAIN = '''import "lib.mat"
+
+# a comment
+# and another
+material m {
+    uv = geometry("map_u", "map_v", "")
+    n = noise(perlin, uv * 8)
+    k = rgb(0.5, 0.25, 1) * 2
+    lit = tint(n, light(direct_and_ambient, falloff: 0.1))
+    output color(front: lit * k, back: lit)
+}
+'''
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("lsp")
+    (d / "lib.mat").write_text(LIB)
+    (d / "main.mat").write_text(MAIN)
+    return d
+
+
+@pytest_lsp.fixture(scope="module", config=ClientServerConfig(
+    server_command=[sys.executable, "-m", "matc", "lsp"],
+    server_env={**os.environ, "PYTHONPATH": str(ROOT)}))
+async def client(lsp_client: LanguageClient):
+    await lsp_client.initialize_session(T.InitializeParams(capabilities=T.ClientCapabilities()))
+    yield
+    await lsp_client.shutdown_session()
+
+
+def uri(path: Path) -> str:
+    return from_fs_path(str(path))
+
+
+async def diagnostics(client: LanguageClient, doc: str, version: int) -> list:
+    """The diagnostics published for ``doc`` at ``version``."""
+    while True:
+        got = await client.wait_for_notification(T.TEXT_DOCUMENT_PUBLISH_DIAGNOSTICS)
+        if got.uri == doc and got.version == version:
+            return got.diagnostics
+
+
+async def open_doc(client, path: Path, text: str, version: int = 1) -> list:
+    doc = uri(path)
+    client.text_document_did_open(T.DidOpenTextDocumentParams(T.TextDocumentItem(doc, "matc", version, text)))
+    return await diagnostics(client, doc, version)
+
+
+def edit(client, doc: str, version: int, start, end, new: str):
+    client.text_document_did_change(T.DidChangeTextDocumentParams(
+        T.VersionedTextDocumentIdentifier(version=version, uri=doc),
+        [T.TextDocumentContentChangePartial(range=T.Range(T.Position(*start), T.Position(*end)), text=new)]))
+
+
+def at(line: int, char: int, doc: str):
+    return dict(text_document=T.TextDocumentIdentifier(doc), position=T.Position(line, char))
+
+
+def lint_codes(text: str, path: Path):
+    return [(d.code, d.message, d.span.line - 1, d.span.col - 1)
+            for d in matc.lint(matc.Source(text, str(path))).diagnostics]
+
+
+async def test_diagnostics_are_matc_lints_and_follow_edits(client, workdir):
+    path = workdir / "edit.mat"
+    text = MAIN.replace("lit * k", "lit * kk").replace("perlin", "perlni")
+    got = await open_doc(client, path, text)
+    assert [(d.code, d.message, d.range.start.line, d.range.start.character) for d in got] == \
+        lint_codes(text, path)
+    assert "E111" in {d.code for d in got}
+    # Fix one word by an incremental edit: what is left is what lint says of the new text.
+    line = text.split("\n").index("    n = noise(perlni, uv * 8)")
+    edit(client, uri(path), 2, (line, 14), (line, 20), "perlin")
+    got = await diagnostics(client, uri(path), 2)
+    fixed = text.replace("perlni", "perlin")
+    assert [(d.code, d.message, d.range.start.line, d.range.start.character) for d in got] == \
+        lint_codes(fixed, path)
+    assert [d.code for d in got] == ["E104"]
+    kk = fixed.split("\n")[9]
+    assert got[0].range == T.Range(T.Position(9, kk.index("kk")), T.Position(9, kk.index("kk") + 2))
+
+
+async def test_syntax_errors_mid_edit_and_recovery(client, workdir):
+    path = workdir / "typing.mat"
+    got = await open_doc(client, path, "material m {\n    a = rgb(1, 0, 0\n    output color(front: a)\n}\n")
+    assert got and got[0].code == "E100"
+    # The server keeps answering requests on a file that does not parse.
+    hov = await client.text_document_hover_async(T.HoverParams(**at(1, 9, uri(path))))
+    assert hov is not None and "rgb" in hov.contents.value
+    edit(client, uri(path), 2, (1, 19), (1, 19), ")")
+    assert list(await diagnostics(client, uri(path), 2)) == []
+
+
+async def test_formatting_is_matc_fmt(client, workdir):
+    path = workdir / "fmt.mat"
+    text = "material m{a=rgb(1,0,0)\noutput color(front:a)}\n"
+    await open_doc(client, path, text)
+    edits = await client.text_document_formatting_async(T.DocumentFormattingParams(
+        T.TextDocumentIdentifier(uri(path)), T.FormattingOptions(4, True)))
+    assert len(edits) == 1 and edits[0].new_text == format_source(text, str(path))
+    assert edits[0].range.start == T.Position(0, 0)
+
+
+async def test_hover(client, workdir):
+    path = workdir / "main.mat"
+    await open_doc(client, path, MAIN)
+    doc = uri(path)
+    lines = MAIN.split("\n")
+    noise_line = next(i for i, s in enumerate(lines) if "noise(" in s)
+    hov = await client.text_document_hover_async(T.HoverParams(**at(noise_line, 9, doc)))
+    text = hov.contents.value
+    assert "noise fragment" in text and "perlin_signed" in text and "`mapping`" in text
+    falloff = lines.index("    lit = tint(n, light(direct_and_ambient, falloff: 0.1))")
+    hov = await client.text_document_hover_async(T.HoverParams(**at(falloff, 46, doc)))
+    assert "in [0, 1]" in hov.contents.value           # the range the validator enforces
+    k_line = next(i for i, s in enumerate(lines) if s.startswith("    k ="))
+    hov = await client.text_document_hover_async(T.HoverParams(**at(k_line, 4, doc)))
+    assert "constant value: `rgb(1.0, 0.5, 2.0)`" in hov.contents.value
+    hov = await client.text_document_hover_async(T.HoverParams(**at(noise_line, 4, doc)))
+    assert "`map_u`" in hov.contents.value and "`map_v`" in hov.contents.value
+    hov = await client.text_document_hover_async(T.HoverParams(**at(falloff, 12, doc)))
+    assert "fn tint(x, c)" in hov.contents.value and "lib.mat" in hov.contents.value
+
+
+async def test_definition_and_references(client, workdir):
+    path = workdir / "main.mat"
+    await open_doc(client, path, MAIN, version=3)
+    doc = uri(path)
+    lines = MAIN.split("\n")
+    out = lines.index("    output color(front: lit * k, back: lit)")
+    got = await client.text_document_definition_async(T.DefinitionParams(**at(out, 24, doc)))
+    lit_line = next(i for i, s in enumerate(lines) if s.startswith("    lit ="))
+    assert got[0].uri == doc and got[0].range.start == T.Position(lit_line, 4)
+    # a function from another file
+    got = await client.text_document_definition_async(T.DefinitionParams(**at(lit_line, 11, doc)))
+    assert got[0].uri == uri(workdir / "lib.mat") and got[0].range.start == T.Position(0, 3)
+    # an import: the file it reads
+    got = await client.text_document_definition_async(T.DefinitionParams(**at(0, 9, doc)))
+    assert got[0].uri == uri(workdir / "lib.mat")
+    refs = await client.text_document_references_async(T.ReferenceParams(
+        context=T.ReferenceContext(include_declaration=True), **at(out, 24, doc)))
+    assert sorted((r.range.start.line, r.range.start.character) for r in refs) == \
+        [(lit_line, 4), (out, 24), (out, lines[out].rindex("lit"))]
+
+
+async def test_definition_into_the_stdlib(client, workdir):
+    std = sorted((ROOT / "stdlib_materials").glob("*.mat"))
+    fn_file, fn = next((p, line.split()[1].split("(")[0]) for p in std for line in p.read_text().split("\n")
+                       if line.startswith("fn "))
+    path = workdir / "std.mat"
+    text = f'import "{fn_file.name}"\nmaterial s {{\n    output color(front: {fn}('
+    text += "".join(", " * (i > 0) + "view()" for i in range(_arity(fn_file, fn))) + "))\n}\n"
+    await open_doc(client, path, text)
+    got = await client.text_document_definition_async(T.DefinitionParams(**at(2, 24, uri(path))))
+    assert got and Path(got[0].uri).name == fn_file.name
+
+
+def _arity(path: Path, fn: str) -> int:
+    head = next(line for line in path.read_text().split("\n") if line.startswith(f"fn {fn}("))
+    inside = head.split("(", 1)[1].split(")", 1)[0]
+    return len([p for p in inside.split(",") if p.strip()])
+
+
+async def test_rename_binding_and_function(client, workdir):
+    path = workdir / "rename.mat"
+    text = "fn f(x) = x * 2\nmaterial r {\n    a = rgb(1, 0, 0)\n    b = f(a) + a\n    output color(front: f(b))\n}\n"
+    await open_doc(client, path, text)
+    doc = uri(path)
+    got = await client.text_document_rename_async(T.RenameParams(new_name="base", **at(2, 4, doc)))
+    spots = sorted((e.range.start.line, e.range.start.character) for e in got.changes[doc])
+    assert spots == [(2, 4), (3, 10), (3, 15)]
+    got = await client.text_document_rename_async(T.RenameParams(new_name="twice", **at(4, 24, doc)))
+    assert sorted((e.range.start.line, e.range.start.character) for e in got.changes[doc]) == \
+        [(0, 3), (3, 8), (4, 24)]
+    # a parameter renames only inside its function
+    got = await client.text_document_rename_async(T.RenameParams(new_name="y", **at(0, 5, doc)))
+    assert sorted((e.range.start.line, e.range.start.character) for e in got.changes[doc]) == [(0, 5), (0, 10)]
+
+
+async def test_completion(client, workdir):
+    path = workdir / "complete.mat"
+    text = 'material c {\n    n = noise(\n    g = geometry("ma\n    l = light(type: \n    x = \n}\n'
+    await open_doc(client, path, text)
+    doc = uri(path)
+
+    async def labels(line, char):
+        got = await client.text_document_completion_async(T.CompletionParams(**at(line, char, doc)))
+        return [i.label for i in sorted(got.items, key=lambda i: i.sort_text)]
+
+    got = await labels(1, 14)
+    assert got[:8] == sorted(got[:8]) and set(got[:8]) == {"perlin", "perlin_zero_to_one", "perlin_signed",
+                                                            "perlin_minus_one_to_one", "point", "point_zero_to_one",
+                                                            "point_signed", "point_minus_one_to_one"}
+    assert "type:" in got and "mapping:" in got
+    assert set(await labels(2, 20)) == {"vertex", "map_u", "map_v", "color_r", "color_g", "color_b", "normal"}
+    assert (await labels(3, 20))[:3] == ["ambient", "back", "back_ambient"]
+    names = await labels(4, 8)
+    assert {"noise", "rgb", "ramp", "n", "g", "l", "inf", "nan"} <= set(names)
+    items = (await client.text_document_completion_async(T.CompletionParams(**at(4, 8, doc)))).items
+    rgb = next(i for i in items if i.label == "rgb")
+    assert rgb.detail == "rgb(red, green, blue)"
+    std = [i for i in items if i.detail and " from " in i.detail]
+    assert std and std[0].additional_text_edits[0].new_text.startswith('import "')
+
+
+async def test_symbols_and_folding(client, workdir):
+    path = workdir / "main.mat"
+    await open_doc(client, path, MAIN, version=4)
+    doc = uri(path)
+    syms = await client.text_document_document_symbol_async(T.DocumentSymbolParams(T.TextDocumentIdentifier(doc)))
+    assert [s.name for s in syms] == ["lib.mat", "m"]
+    assert [c.name for c in syms[1].children] == ["uv", "n", "k", "lit", "color"]
+    folds = await client.text_document_folding_range_async(T.FoldingRangeParams(T.TextDocumentIdentifier(doc)))
+    assert (4, 10) in [(f.start_line, f.end_line) for f in folds]
+    assert any(f.kind == T.FoldingRangeKind.Comment and (f.start_line, f.end_line) == (2, 3) for f in folds)
+
+
+async def test_code_actions_fix_what_lint_fix_fixes(client, workdir):
+    path = workdir / "fixme.mat"
+    text = "material q {\n    unused = rgb(1, 0, 0)\n    l = light(direct_and_ambeint)\n    output color(front: l)\n}\n"
+    got = await open_doc(client, path, text)
+    assert {d.code for d in got} == {"E111"}
+    doc = uri(path)
+    actions = await client.text_document_code_action_async(T.CodeActionParams(
+        T.TextDocumentIdentifier(doc), got[0].range, T.CodeActionContext(diagnostics=got)))
+    quick = [a for a in actions if a.kind == T.CodeActionKind.QuickFix]
+    assert [a.title for a in quick] == ["Replace 'direct_and_ambeint' with 'direct_and_ambient'"]
+    (e,) = quick[0].edit.changes[doc]
+    assert e.new_text == "direct_and_ambient" and e.range.start == T.Position(2, 14)
+    # once the error is gone, lint finds the unused binding, and offers to remove it
+    edit(client, doc, 2, (2, 14), (2, 32), "direct_and_ambient")
+    got = await diagnostics(client, doc, 2)
+    assert [d.code for d in got] == ["W401"]
+    actions = await client.text_document_code_action_async(T.CodeActionParams(
+        T.TextDocumentIdentifier(doc), got[0].range, T.CodeActionContext(diagnostics=got)))
+    (e,) = actions[0].edit.changes[doc]
+    assert actions[0].title == "Remove unused binding 'unused'"
+    assert (e.range.start, e.range.end, e.new_text) == (T.Position(1, 0), T.Position(2, 0), "")
+
+
+async def test_a_failing_request_does_not_end_the_server(client, workdir):
+    missing = uri(workdir / "never-opened" / "nothing.mat")
+    # positions past the end, documents never opened: answered, not fatal
+    await client.text_document_hover_async(T.HoverParams(**at(10 ** 6, 10 ** 6, missing)))
+    await client.text_document_completion_async(T.CompletionParams(**at(10 ** 6, 3, missing)))
+    path = workdir / "alive.mat"
+    got = await open_doc(client, path, "material a { output color(front: nowhere) }\n")
+    assert [d.code for d in got] == ["E104"]
+
+
+async def test_vml_documents_get_diagnostics(client, workdir):
+    path = workdir / "bad.vml"
+    got = await open_doc(client, path, "<vml><node id=\"n1\" type=\"material\"><fragment_color id=\"f1\">")
+    assert "E600" in {d.code for d in got}
