@@ -1,0 +1,1 @@
+"""Editor and documentation support that ships inside the package (the Pygments lexer)."""
