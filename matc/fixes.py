@@ -9,7 +9,8 @@ Two kinds of finding carry a fix:
   replaced is the one the message quotes (or the span's only word), so a fix
   never guesses at anything the message does not say.
 * W401, an unused binding: the binding is removed (with its line when it has
-  the line to itself).  An unused binding makes no fragment any output uses,
+  the line to itself, a comment after it included).  An unused binding
+  makes no fragment any output uses,
   so the compiled graph is unchanged.
 
 ``matc lint --fix`` and the language server's code actions both use
@@ -30,6 +31,7 @@ _QUOTED = re.compile(r"'([^']*)'")
 # Words and string literals of a span's text (comments skipped, so a word in
 # a comment is never the one replaced).
 _WORDS = re.compile(r'"((?:[^"\\\n]|\\.)*)"|([A-Za-z_][A-Za-z0-9_]*)|#[^\n]*')
+_COMMENT = re.compile(r"#(?![0-9a-fA-F]{6}(?![0-9a-zA-Z_]))")
 #: Rounds of fixing before fix_source gives up (each round can only remove text
 #: or replace a word, so this is never reached on real files).
 MAX_ROUNDS = 10
@@ -114,9 +116,9 @@ def _removal_fix(d: Diagnostic, text: str, starts: list[int], module) -> Optiona
     b = offset(starts, text, s.end_line, s.end_col)
     line_a = starts[s.line - 1]
     line_b = starts[s.end_line] if s.end_line < len(starts) else len(text)
-    before, after = text[line_a:a], text[b:line_b]
-    if not before.strip() and not after.strip():
-        a, b = line_a, line_b           # the binding has its lines to itself: remove them
+    before, after = text[line_a:a], text[b:line_b].strip()
+    if not before.strip() and (not after or _COMMENT.match(after)):
+        a, b = line_a, line_b           # the binding has its lines to itself (and its comment): remove them
     else:
         while b < len(text) and text[b] in " \t":
             b += 1
