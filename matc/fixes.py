@@ -10,8 +10,7 @@ Two kinds of finding carry a fix:
   never guesses at anything the message does not say.
 * W401, an unused binding: the binding is removed (with its line when it has
   the line to itself, a comment after it included).  An unused binding
-  makes no fragment any output uses,
-  so the compiled graph is unchanged.
+  makes no fragment any output uses, so the compiled graph is unchanged.
 
 ``matc lint --fix`` and the language server's code actions both use
 :func:`fixes_for`; ``fix_source`` applies them until none is left (removing

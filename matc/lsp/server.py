@@ -353,5 +353,15 @@ async def code_action(ls: MatcServer, params: T.CodeActionParams):
 
 
 def serve() -> None:
-    """Answer the client on standard input and output until it says exit."""
-    server.start_io()
+    """Answer the client on standard input and output until it says exit.
+    The protocol gets its own handle on standard output (the server closes
+    it at exit) and sys.stdout goes to standard error meanwhile, so that
+    nothing printed by accident corrupts a message."""
+    import os
+    import sys
+    out = os.fdopen(os.dup(sys.__stdout__.fileno()), "wb", buffering=0)
+    saved, sys.stdout = sys.stdout, sys.stderr
+    try:
+        server.start_io(sys.stdin.buffer, out)
+    finally:
+        sys.stdout = saved

@@ -1,0 +1,100 @@
+"""matc lsp: how long after an edit the diagnostics arrive, on a 5,000-line
+.mat file and a 3 MB VML file (a real server over stdio; the time includes
+the server's debounce, matc.lsp.server.DEBOUNCE_S).  Prints numbers, asserts
+nothing."""
+from __future__ import annotations
+
+import asyncio
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from lsprotocol import types as T
+from pygls.uris import from_fs_path
+from pytest_lsp import make_test_lsp_client
+
+import matc
+
+ROOT = Path(__file__).resolve().parent.parent
+EDITS = 5
+
+
+def big_mat(lines: int) -> str:
+    out, n = ["fn tint(x, c) = x * c", ""], 0
+    while len(out) < lines:
+        out += [f"material m{n} {{", '    uv = geometry("map_u", "map_v", "")',
+                "    n = noise(perlin, uv * 8)"]
+        out += [f"    b{i} = tint(n, rgb({i % 10} / 10, 0.5, 0.25)) + b{i - 1}" if i else "    b0 = n * 2"
+                for i in range(12)]
+        out += ["    output color(front: b11 * light(direct_and_ambient, falloff: 0.1))", "}", ""]
+        n += 1
+    return "\n".join(out) + "\n"
+
+
+def big_vml(size: int) -> str:
+    parts, n = ['<?xml version="1.0"?>\n<vml version="1.0">\n'], 0
+    while sum(map(len, parts)) < size:
+        frags = ['    <fragment-output id="f0"><label>color</label><front>f1</front></fragment-output>']
+        frags += [f'    <fragment-blender id="f{i}"><type>add</type><data_a>f{i + 1}</data_a>'
+                  f'<data_b>f{i + 1}</data_b></fragment-blender>' for i in range(1, 40)]
+        frags += ['    <fragment-color id="f40"><color>0.5 0.5 0.5</color></fragment-color>']
+        parts.append(f'<node-material id="n{n + 1}" name="m{n}">\n  <fragments>\n' + "\n".join(frags)
+                     + "\n  </fragments>\n</node-material>\n")
+        n += 1
+    return "".join(parts) + "</vml>\n"
+
+
+async def round_trips(client, path: Path, text: str, edit_line: int, edit: str) -> list[float]:
+    uri = from_fs_path(str(path))
+    got: dict[int, float] = {}
+    done = asyncio.Event()
+    want = {"v": 1}
+
+    def on_diags(params):
+        if params.uri == uri and params.version == want["v"]:
+            got[params.version] = time.perf_counter()
+            done.set()
+
+    client.protocol.fm.features[T.TEXT_DOCUMENT_PUBLISH_DIAGNOSTICS] = lambda params: on_diags(params)
+    client.text_document_did_open(T.DidOpenTextDocumentParams(T.TextDocumentItem(uri, "matc", 1, text)))
+    await asyncio.wait_for(done.wait(), 600)
+    times = []
+    for v in range(2, EDITS + 2):
+        done.clear()
+        want["v"] = v
+        start = time.perf_counter()
+        client.text_document_did_change(T.DidChangeTextDocumentParams(
+            T.VersionedTextDocumentIdentifier(version=v, uri=uri),
+            [T.TextDocumentContentChangePartial(range=T.Range(T.Position(edit_line, 0), T.Position(edit_line, 0)),
+                                                text=edit)]))
+        await asyncio.wait_for(done.wait(), 600)
+        times.append(got[v] - start)
+    return times
+
+
+async def main():
+    client = make_test_lsp_client()
+    await client.start_io(sys.executable, "-m", "matc", "lsp", env={**os.environ, "PYTHONPATH": str(ROOT)})
+    await client.initialize_session(T.InitializeParams(capabilities=T.ClientCapabilities()))
+    with tempfile.TemporaryDirectory() as d:
+        mat, vml = Path(d) / "big.mat", Path(d) / "big.vml"
+        for path, text, line, edit in ((mat, big_mat(5000), 2, "# an edit\n"),
+                                       (vml, big_vml(3 << 20), 1, "<!-- an edit -->\n")):
+            path.write_text(text)
+            t = await round_trips(client, path, text, line, edit)
+            start = time.perf_counter()
+            matc.lint(matc.Source(text, str(path)))
+            alone = time.perf_counter() - start
+            print(f"{path.name}: {text.count(chr(10))} lines, {len(text) / 2**20:.1f} MiB: diagnostics "
+                  f"{statistics.median(t) * 1000:.0f} ms after an edit (median of {len(t)}; "
+                  f"min {min(t) * 1000:.0f}, max {max(t) * 1000:.0f}); matc.lint of the same text in this "
+                  f"process {alone * 1000:.0f} ms (ratio {statistics.median(t) / alone:.2f})")
+    await client.shutdown_session()
+    await client.stop()
+
+
+if __name__ == "__main__":
+    asyncio.run(main())
