@@ -42,11 +42,13 @@ def workdir(tmp_path_factory):
     return d
 
 
-@pytest_lsp.fixture(scope="module", config=ClientServerConfig(
+@pytest_lsp.fixture(scope="module", params=["visual-studio-code", "neovim"], config=ClientServerConfig(
     server_command=[sys.executable, "-m", "matc", "lsp"],
     server_env={**os.environ, "PYTHONPATH": str(ROOT)}))
-async def client(lsp_client: LanguageClient):
-    await lsp_client.initialize_session(T.InitializeParams(capabilities=T.ClientCapabilities()))
+async def client(request, lsp_client: LanguageClient):
+    # what real editors say they support: pytest-lsp checks every answer against it
+    caps = pytest_lsp.client_capabilities(request.param)
+    await lsp_client.initialize_session(T.InitializeParams(capabilities=caps))
     yield
     await lsp_client.shutdown_session()
 
@@ -275,3 +277,14 @@ async def test_vml_documents_get_diagnostics(client, workdir):
     path = workdir / "bad.vml"
     got = await open_doc(client, path, "<vml><node id=\"n1\" type=\"material\"><fragment_color id=\"f1\">")
     assert "E600" in {d.code for d in got}
+
+
+async def test_positions_count_utf16_code_units(client, workdir):
+    path = workdir / "wide.mat"
+    line = '    b = geometry("é😀", "", "") * a * nope'
+    text = f"material w {{\n    a = view()\n{line}\n    output color(front: b)\n}}\n"
+    got = await open_doc(client, path, text)
+    # '😀' is one character for matc and two UTF-16 code units for the protocol
+    assert [(d.code, d.range.start.character) for d in got] == [("E104", line.index("nope") + 1)]
+    defn = await client.text_document_definition_async(T.DefinitionParams(**at(2, line.index(" a ") + 2, uri(path))))
+    assert defn[0].range.start == T.Position(1, 4)
