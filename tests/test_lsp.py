@@ -145,6 +145,30 @@ async def test_hover(client, workdir):
     assert "`map_u`" in hov.contents.value and "`map_v`" in hov.contents.value
     hov = await client.text_document_hover_async(T.HoverParams(**at(falloff, 12, doc)))
     assert "fn tint(x, c)" in hov.contents.value and "lib.mat" in hov.contents.value
+    out = lines.index("    output color(front: lit * k, back: lit)")
+    hov = await client.text_document_hover_async(T.HoverParams(**at(out, 12, doc)))
+    assert "output `color`" in hov.contents.value and "`back`" in hov.contents.value
+    hov = await client.text_document_hover_async(T.HoverParams(**at(noise_line, 15, doc)))
+    assert "noise value 0" in hov.contents.value            # an enum word
+
+
+async def test_only_the_newest_version_is_published(client, workdir):
+    path = workdir / "fast.mat"
+    doc = uri(path)
+    seen = []
+    await open_doc(client, path, "material f {\n    output color(front: a)\n}\n")
+    waiting = client.wait_for_notification(T.TEXT_DOCUMENT_PUBLISH_DIAGNOSTICS)
+    for v, name in ((2, "b"), (3, "c"), (4, "view()")):    # typed faster than the debounce
+        edit(client, doc, v, (1, 24), (1, 24 + (1 if v == 2 else len("b"))), name)
+    while True:
+        got = await waiting
+        if got.uri == doc:
+            seen.append(got.version)
+            if got.version == 4:
+                break
+        waiting = client.wait_for_notification(T.TEXT_DOCUMENT_PUBLISH_DIAGNOSTICS)
+    # versions only grow (a lint of an older text is never published after a newer one)
+    assert seen == sorted(seen) and list(got.diagnostics) == []
 
 
 async def test_definition_and_references(client, workdir):
@@ -197,9 +221,12 @@ async def test_rename_binding_and_function(client, workdir):
     got = await client.text_document_rename_async(T.RenameParams(new_name="twice", **at(4, 24, doc)))
     assert sorted((e.range.start.line, e.range.start.character) for e in got.changes[doc]) == \
         [(0, 3), (3, 8), (4, 24)]
-    # a parameter renames only inside its function
+    # a parameter renames inside its function, and where a call names it
+    text = "fn f(x) = x * 2\nmaterial r {\n    output color(front: f(x: view()) + x)\n}\n"
+    await open_doc(client, path, text, version=5)
     got = await client.text_document_rename_async(T.RenameParams(new_name="y", **at(0, 5, doc)))
-    assert sorted((e.range.start.line, e.range.start.character) for e in got.changes[doc]) == [(0, 5), (0, 10)]
+    assert sorted((e.range.start.line, e.range.start.character) for e in got.changes[doc]) == \
+        [(0, 5), (0, 10), (2, 26)]
 
 
 async def test_completion(client, workdir):

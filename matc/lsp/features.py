@@ -212,6 +212,10 @@ def _hover_text(index, lines, occ, loaded) -> Optional[str]:
         if call is not None and call.func in index.functions:
             return f"argument `{node.keyword}` of `{call.func}`"
         return None
+    if isinstance(node, A.OutputDecl):
+        known = "" if node.label in OUTPUT_LABELS else f" (renderers know {', '.join(OUTPUT_LABELS)})"
+        return (f"output `{node.label}`{known}: what surfaces show, on the front and back sides\n\n"
+                + "\n".join(f"- {_param_markdown('output', p)}" for p in OUTPUT_PARAMS))
     if isinstance(node, A.Call) and sym is None:
         b = BUILTINS.get(node.func)
         return builtin_markdown(b) if b else f"`{node.func}` is neither a fragment nor a function"
@@ -432,6 +436,8 @@ def completion(index: Index, text: str, offset: int, line: int, col: int) -> lis
         return _string_items(text, offset, func, arg_i, keyword)
     items: list[T.CompletionItem] = []
     params = OUTPUT_PARAMS if is_output else (BUILTINS[func].params if func in BUILTINS else None)
+    if params is None and func in index.functions:
+        params = tuple(Param(n, "frag") for n, _ in index.functions[func].decl.params)
     if params is not None and keyword is None:
         given = set(re.findall(r"([A-Za-z_][A-Za-z0-9_]*)\s*:", _args_text(text, offset)))
         for p in params:

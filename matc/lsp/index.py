@@ -39,7 +39,7 @@ class Occurrence:
     name: str
     span: Span
     symbol: Optional[Symbol]
-    node: object                # A.Name, A.Call, A.Arg (a keyword), A.ImportDecl, or the declaration
+    node: object                # A.Name, A.Call, A.Arg (a keyword), A.ImportDecl, A.OutputDecl, or the declaration
 
 
 @dataclass(eq=False)
@@ -49,6 +49,7 @@ class Index:
     symbols: list = field(default_factory=list)
     occurrences: list = field(default_factory=list)
     functions: dict = field(default_factory=dict)   # name -> Symbol, local ones over imported ones
+    parameters: dict = field(default_factory=dict)  # id(A.FnDecl) -> {name: Symbol}, this file's functions
     imports: list = field(default_factory=list)     # (A.ImportDecl, Optional[Path])
     calls: list = field(default_factory=list)       # every A.Call, in source order
 
@@ -162,6 +163,10 @@ def build_index(text: str, path: str) -> Index:
             sym = Symbol(FUNCTION, item.name, item.name_span, item)
             index.symbols.append(sym)
             local.setdefault(item.name, sym)
+            params = index.parameters[id(item)] = {}
+            for name, span in item.params:
+                params.setdefault(name, Symbol(PARAMETER, name, span, item, item))
+            index.symbols += params.values()
         elif isinstance(item, A.MaterialDecl):
             materials[id(item)] = Symbol(MATERIAL, item.name, item.name_span, item)
             index.symbols.append(materials[id(item)])
@@ -172,12 +177,9 @@ def build_index(text: str, path: str) -> Index:
         if isinstance(item, A.ImportDecl):
             index.occurrences.append(Occurrence(item.path, item.span, None, item))
         elif isinstance(item, A.FnDecl):
-            params = {}
+            params = index.parameters[id(item)]
             for name, span in item.params:
-                sym = Symbol(PARAMETER, name, span, item, item)
-                params.setdefault(name, sym)
-                index.symbols.append(sym)
-                index.occurrences.append(Occurrence(name, span, sym, item))
+                index.occurrences.append(Occurrence(name, span, params.get(name), item))
             index.occurrences.append(Occurrence(item.name, item.name_span, local.get(item.name), item))
             _expression(index, item.body, params)
         elif isinstance(item, A.MaterialDecl):
@@ -192,6 +194,7 @@ def build_index(text: str, path: str) -> Index:
                     index.occurrences.append(Occurrence(m.name, m.name_span, bindings.get(m.name), m))
                     _expression(index, m.expr, bindings)
                 else:
+                    index.occurrences.append(Occurrence(m.label, m.label_span, None, m))
                     for a in m.args:
                         _expression(index, a.value, bindings)
     index.occurrences.sort(key=lambda o: (o.span.line, o.span.col))
@@ -204,7 +207,10 @@ def _expression(index: Index, e, names: dict):
             index.occurrences.append(Occurrence(x.id, x.span, names.get(x.id), x))
         elif isinstance(x, A.Call):
             index.calls.append(x)
-            index.occurrences.append(Occurrence(x.func, x.func_span, index.functions.get(x.func), x))
+            fn = index.functions.get(x.func)
+            index.occurrences.append(Occurrence(x.func, x.func_span, fn, x))
+            # a keyword argument of a function of this file is its parameter (a rename renames it)
+            params = index.parameters.get(id(fn.decl), {}) if fn is not None else {}
             for a in x.args:
                 if a.keyword_span is not None:
-                    index.occurrences.append(Occurrence(a.keyword, a.keyword_span, None, a))
+                    index.occurrences.append(Occurrence(a.keyword, a.keyword_span, params.get(a.keyword), a))
