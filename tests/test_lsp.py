@@ -315,3 +315,14 @@ async def test_positions_count_utf16_code_units(client, workdir):
     assert [(d.code, d.range.start.character) for d in got] == [("E104", line.index("nope") + 1)]
     defn = await client.text_document_definition_async(T.DefinitionParams(**at(2, line.index(" a ") + 2, uri(path))))
     assert defn[0].range.start == T.Position(1, 4)
+
+
+async def test_findings_in_an_import_show_on_the_import(client, workdir):
+    (workdir / "broken_lib.mat").write_text("fn half(x) = x / \n")
+    path = workdir / "uses_broken.mat"
+    text = 'import "broken_lib.mat"\nmaterial u {\n    output color(front: view())\n}\n'
+    got = await open_doc(client, path, text)
+    assert got and all(d.range.start == T.Position(0, 7) for d in got)
+    (e100,) = [d for d in got if d.code == "E100"]
+    assert e100.message.startswith("in ") and "broken_lib.mat:2:1: unexpected" in e100.message
+    assert e100.related_information[0].location.uri == uri(workdir / "broken_lib.mat")

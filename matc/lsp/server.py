@@ -13,8 +13,11 @@ from __future__ import annotations
 
 import asyncio
 import bisect
+import dataclasses
 import functools
 import logging
+import os
+import re
 import traceback
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -121,11 +124,43 @@ class MatcServer(LanguageServer):
         return self.workspace.text_documents.keys()
 
 
+_IMPORT = re.compile(r'^[ \t]*import[ \t]+("[^"\n]*")', re.M)
+
+
 def _lint(text: str, path: str) -> list:
+    """matc lint's diagnostics of the text; one in an imported file is shown
+    on the import that reads it (its message says where, a note points there)."""
     from matc import api
     from matc.system.inputs import Source
     res = api.lint(Source(text, path))
-    return [d for d in res.diagnostics if d.span is None or d.span.file == path]
+    here = [d for d in res.diagnostics if d.span is None or d.span.file == path]
+    elsewhere = [d for d in res.diagnostics if d not in here]
+    return here + _on_imports(elsewhere, text, path) if elsewhere else here
+
+
+def _on_imports(diags, text: str, path: str) -> list:
+    from matc.display import display_path
+    from matc.diagnostics import Note
+    from matc.fixes import line_starts
+    from matc.frontend.loader import resolve_import
+    from matc.ir.fragments import Span
+    starts = line_starts(text)
+    imports = []
+    for m in _IMPORT.finditer(text):
+        line = bisect.bisect_right(starts, m.start(1)) - 1
+        col = m.start(1) - starts[line] + 1
+        target, _ = resolve_import(m.group(1)[1:-1], path)
+        imports.append((os.path.realpath(target) if target else None,
+                        Span(path, line + 1, col, line + 1, col + len(m.group(1)))))
+    if not imports:
+        return []
+    out = []
+    for d in diags:
+        real = os.path.realpath(d.span.file)
+        span = next((sp for t, sp in imports if t == real), imports[0][1])
+        out.append(dataclasses.replace(d, message=f"in {display_path(d.span.file)}:{d.span.line}:{d.span.col}: "
+                                                  f"{d.message}", span=span, notes=(Note("here", d.span),)))
+    return out
 
 
 def to_lsp(d, st: State) -> T.Diagnostic:
@@ -357,7 +392,6 @@ def serve() -> None:
     The protocol gets its own handle on standard output (the server closes
     it at exit) and sys.stdout goes to standard error meanwhile, so that
     nothing printed by accident corrupts a message."""
-    import os
     import sys
     out = os.fdopen(os.dup(sys.__stdout__.fileno()), "wb", buffering=0)
     saved, sys.stdout = sys.stdout, sys.stderr
