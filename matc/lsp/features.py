@@ -35,11 +35,11 @@ class Lines:
     def __init__(self, text: str):
         self.lines = text.split("\n")
 
-    def _line(self, line: int) -> str:
+    def text_of(self, line: int) -> str:
         return self.lines[line - 1] if 1 <= line <= len(self.lines) else ""
 
     def position(self, line: int, col: int) -> T.Position:
-        s = self._line(line)[:max(col - 1, 0)]
+        s = self.text_of(line)[:max(col - 1, 0)]
         units = len(s) if s.isascii() else len(s.encode("utf-16-le")) // 2
         return T.Position(line=max(line - 1, 0), character=units)
 
@@ -48,7 +48,7 @@ class Lines:
 
     def column(self, pos: T.Position) -> tuple[int, int]:
         """The protocol position as matc's (line, col)."""
-        s = self._line(pos.line + 1)
+        s = self.text_of(pos.line + 1)
         if s.isascii():
             return pos.line + 1, min(pos.character, len(s)) + 1
         units = 0
@@ -59,20 +59,24 @@ class Lines:
         return pos.line + 1, len(s) + 1
 
 
-_OTHER_FILES: dict[str, Lines] = {}
+_OTHER_FILES: dict[str, tuple[float, Lines]] = {}
 
 
 def _lines_of(path: str, here: str, lines: Lines) -> Lines:
+    """The lines of ``path``: the document's own, or another file's as it is on disk."""
     if path == here:
         return lines
+    try:
+        mtime = Path(path).stat().st_mtime
+    except OSError:
+        return Lines("")
     got = _OTHER_FILES.get(path)
-    if got is None:
+    if got is None or got[0] != mtime:
         try:
-            got = Lines(Path(path).read_text(encoding="utf-8"))
+            got = _OTHER_FILES[path] = (mtime, Lines(Path(path).read_text(encoding="utf-8")))
         except (OSError, UnicodeDecodeError):
-            got = Lines("")
-        _OTHER_FILES[path] = got
-    return got
+            return Lines("")
+    return got[1]
 
 
 def uri_of(path: str) -> str:
@@ -147,11 +151,11 @@ def _param_markdown(owner: str, p: Param) -> str:
 
 def _source(span: Span, lines: Lines, limit: int = 200) -> str:
     if span.line == span.end_line:
-        s = lines._line(span.line)[span.col - 1: span.end_col - 1]
+        s = lines.text_of(span.line)[span.col - 1: span.end_col - 1]
     else:
-        s = "\n".join([lines._line(span.line)[span.col - 1:]]
-                      + [lines._line(n) for n in range(span.line + 1, span.end_line)]
-                      + [lines._line(span.end_line)[:span.end_col - 1]])
+        s = "\n".join([lines.text_of(span.line)[span.col - 1:]]
+                      + [lines.text_of(n) for n in range(span.line + 1, span.end_line)]
+                      + [lines.text_of(span.end_line)[:span.end_col - 1]])
     return s if len(s) <= limit else s[:limit] + " ..."
 
 
@@ -487,12 +491,12 @@ def _name_items(index: Index, text: str, line: int, col: int) -> list[T.Completi
         items.append(_item(name, T.CompletionItemKind.Function,
                            f"fn {name}({', '.join(n for n, _ in fn.params)})", sort="3"))
     imported = set(index.functions)
-    have_line = 0
+    after_imports = max((d.span.end_line for d, _ in index.imports), default=0)   # the new import goes there
     for file, fn in stdlib_functions():
         if fn.name in imported or fn.name in BUILTINS:
             continue
         imported.add(fn.name)
-        edit = T.TextEdit(T.Range(T.Position(have_line, 0), T.Position(have_line, 0)), f'import "{file}"\n')
+        edit = T.TextEdit(T.Range(T.Position(after_imports, 0), T.Position(after_imports, 0)), f'import "{file}"\n')
         items.append(_item(fn.name, T.CompletionItemKind.Function,
                            f"fn {fn.name}({', '.join(n for n, _ in fn.params)}) from {file}", sort="5",
                            edits=[edit]))

@@ -71,7 +71,9 @@ class State:
         return self._loaded
 
     def is_source(self) -> bool:
-        return Path(self.path).suffix.lower() not in (".vml", ".xml", ".json", ".bin", ".bytes", ".verse")
+        """Whether the document is matc source (not VML, JSON or bytes, which get diagnostics only)."""
+        from matc.system.inputs import _EXT
+        return _EXT.get(Path(self.path).suffix.lower(), "mat") == "mat"
 
 
 class MatcServer(LanguageServer):
