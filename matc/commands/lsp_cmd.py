@@ -3,8 +3,6 @@ from __future__ import annotations
 
 import click
 
-from matc.diagnostics import MatcError, diag
-
 
 @click.command("lsp")
 @click.option("--stdio", is_flag=True, help="Talk over standard input and output (the default and only way; "
@@ -18,9 +16,5 @@ def command(stdio):
     Exit status: 0 when the client ends the session, 2 when the server
     cannot start.
     """
-    try:
-        from matc.lsp.server import serve
-    except ImportError as e:
-        raise MatcError([diag("E901", f"matc lsp needs pygls and lsprotocol ({e.name} is missing): "
-                                      "pip install 'matc[lsp]'")]) from None
+    from matc.lsp import serve
     serve()
