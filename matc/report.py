@@ -11,12 +11,14 @@ remembered (:func:`remember_source`); this module never reads a file."""
 from __future__ import annotations
 
 import json
+import os
 from bisect import bisect_left
 from pathlib import Path
 from typing import Iterable, Optional
+from urllib.parse import quote
 
 from matc import __version__
-from matc.diagnostics import CODES, Diagnostic, Note, Severity
+from matc.diagnostics import CODES, INPUT, READ, TROUBLE, Diagnostic, Note, Severity
 from matc.display import display, json_safe
 from matc.ir.fragments import Span
 from matc.limits import MAX_DIAGNOSTICS_PER_CODE, MAX_EXCERPT_CHARS, MAX_MESSAGE_CHARS, MAX_NOTES_SHOWN
@@ -212,6 +214,50 @@ def format_json(diags: Iterable[Diagnostic]) -> str:
 
 
 _SARIF_LEVEL = {Severity.ERROR: "error", Severity.WARNING: "warning", Severity.NOTE: "note"}
+_SARIF_SCHEMA = "https://docs.oasis-open.org/sarif/sarif/v2.1.0/errata01/os/schemas/sarif-schema-2.1.0.json"
+#: The base of every relative artifact URI: the directory matc ran in (GitHub
+#: resolves it against the checkout, other viewers take originalUriBaseIds).
+SRCROOT = "%SRCROOT%"
+#: Standard input has no file: its locations are "stdin" under this base id,
+#: which originalUriBaseIds describes instead of resolving.
+STDIN_BASE = "STDIN"
+#: No web page documents matc: its man pages do (``man:`` URIs, as systemd's
+#: Documentation= uses them; ``man -l man/...`` in a checkout).
+_MANUAL = "man:matc(1)"
+_RULE_MANUAL = "man:matc-language(7)"
+_EXIT_STATUS_TEXT = {
+    INPUT: "As an error it makes the run exit 1 (the input is at fault).",
+    TROUBLE: "It makes the run exit 2 (matc could not do the job).",
+    READ: "It makes the run exit 2 when a file cannot be read, 1 when bytes in it are not UTF-8.",
+}
+
+
+def _uri_path(path: str, safe: str) -> str:
+    """``path`` percent-encoded as a URI path; a name that is not UTF-8
+    (surrogate escapes) is encoded as its bytes."""
+    return quote(os.fsencode(path), safe=safe)
+
+
+def sarif_artifact_location(file: str) -> dict:
+    """A file as SARIF names it: a percent-encoded URI relative to %SRCROOT%
+    (the working directory) when the file is under it, else an absolute
+    ``file:`` URI; standard input as "stdin" under the STDIN base id."""
+    from matc.system.inputs import source_name     # it imports this module
+    if file == source_name("-"):
+        return {"uri": "stdin", "uriBaseId": STDIN_BASE}
+    cwd = Path.cwd()
+    path = Path(os.path.normpath(cwd / file))     # an absolute file stays as it is
+    try:
+        relative = path.relative_to(cwd)
+    except ValueError:
+        return {"uri": _file_uri(path)}
+    return {"uri": _uri_path(relative.as_posix(), safe="/"), "uriBaseId": SRCROOT}
+
+
+def _file_uri(path: Path) -> str:
+    """An absolute ``file:`` URI (``file:///C:/...`` for a drive path)."""
+    posix = path.as_posix()
+    return ("file://" if posix.startswith("/") else "file:///") + _uri_path(posix, safe="/:")
 
 
 def _sarif_location(s: Span, message: Optional[str] = None):
@@ -219,43 +265,70 @@ def _sarif_location(s: Span, message: Optional[str] = None):
     if s.end_line:
         region["endLine"] = s.end_line
         region["endColumn"] = s.end_col
-    loc = {"physicalLocation": {"artifactLocation": {"uri": _file(Path(s.file).as_posix())},
-                                "region": region}}
+    loc = {"physicalLocation": {"artifactLocation": sarif_artifact_location(s.file), "region": region}}
     if message:
         loc["message"] = {"text": _message(message)}
     return loc
 
 
+def _sarif_rule(c) -> dict:
+    """A rule as GitHub code scanning shows it: its name as the title, the
+    summary as the description, and help that adds the exit status and says
+    where the rule is documented."""
+    level = str(c.severity)
+    where, read = "matc-language(7), section DIAGNOSTICS", "man -l man/matc-language.7"
+    exit_text = _EXIT_STATUS_TEXT[c.exit_class]
+    return {"id": c.code, "name": c.name,
+            "shortDescription": {"text": c.name.replace("-", " ").capitalize()},
+            "fullDescription": {"text": c.summary},
+            "help": {"text": f"{c.code} {c.name} ({level}): {c.summary} {exit_text} "
+                             f"Documented in {where} ({read} in a matc checkout).",
+                     "markdown": f"**{c.code} {c.name}** ({level}): {c.summary} {exit_text}\n\n"
+                                 f"Documented in {where} (`{read}` in a matc checkout)."},
+            "helpUri": _RULE_MANUAL, "defaultConfiguration": {"level": _SARIF_LEVEL[c.severity]}}
+
+
 def format_sarif(diags: Iterable[Diagnostic]) -> str:
-    """SARIF 2.1.0, one run.  Every code is a rule whose id never changes."""
+    """SARIF 2.1.0, one run, as GitHub code scanning takes it.  Every code is a
+    rule whose id never changes; the run describes the rules it refers to (so
+    a report grows with its findings, not with matc's catalogue of codes).  A
+    finding with a place is a result; one without (a file that cannot be
+    read, an output that cannot be written) is a tool execution notification
+    of the run's invocation, as is what the per-code cap left out."""
     capped = _Capped(diags)
-    codes = sorted(CODES)
+    codes = sorted({d.code for d in capped.shown} | {code for _, code, _ in capped.notes()})
     index = {c: i for i, c in enumerate(codes)}
-    rules = [{"id": c, "name": CODES[c].name,
-              "shortDescription": {"text": CODES[c].summary},
-              "helpUri": "man:matc-language(7)",
-              "defaultConfiguration": {"level": _SARIF_LEVEL[CODES[c].severity]}} for c in codes]
-    results = []
+    results, notifications = [], []
     for d in capped.shown:
+        if d.span is None:
+            notifications.append({"level": _SARIF_LEVEL[d.level], "message": {"text": _message(d.message)},
+                                  "associatedRule": {"id": d.code, "index": index[d.code]}})
+            continue
         r = {"ruleId": d.code, "ruleIndex": index[d.code], "level": _SARIF_LEVEL[d.level],
-             "message": {"text": _message(d.message)}}
-        if d.span:
-            r["locations"] = [_sarif_location(d.span)]
+             "message": {"text": _message(d.message)}, "locations": [_sarif_location(d.span)]}
         rel = [_sarif_location(n.span, n.message) for n in _notes(d) if n.span]
         for i, loc in enumerate(rel):
             loc["id"] = i
         if rel:
             r["relatedLocations"] = rel
         results.append(r)
-    run = {"tool": {"driver": {"name": "matc", "version": __version__,
-                               "informationUri": "https://example.invalid/matc", "rules": rules}},
+    # What was left out is said once per code, as a notification, not as a result.
+    notifications += [{"level": "note", "message": {"text": msg}, "associatedRule": {"id": code, "index": index[code]}}
+                      for _, code, msg in capped.notes()]
+    failed = any(d.exit_class == TROUBLE for d in capped.all)
+    bases = {SRCROOT: {"uri": _file_uri(Path.cwd()).rstrip("/") + "/",
+                       "description": {"text": "The directory matc ran in."}}}
+    if any(loc["physicalLocation"]["artifactLocation"].get("uriBaseId") == STDIN_BASE
+           for r in results for loc in r["locations"] + r.get("relatedLocations", [])):
+        bases[STDIN_BASE] = {"description": {"text": "Standard input: matc read this text from a pipe, not a file."}}
+    invocation = {"executionSuccessful": not failed}
+    if notifications:
+        invocation["toolExecutionNotifications"] = notifications
+    run = {"tool": {"driver": {"name": "matc", "version": __version__, "semanticVersion": __version__,
+                               "informationUri": _MANUAL, "rules": [_sarif_rule(CODES[c]) for c in codes]}},
+           "invocations": [invocation], "originalUriBaseIds": bases,
            "columnKind": "unicodeCodePoints", "results": results}
-    if capped.left_out:
-        # What was left out is said once, as a notification, not as a result.
-        run["invocations"] = [{"executionSuccessful": True, "toolExecutionNotifications": [
-            {"level": "note", "message": {"text": msg}, "associatedRule": {"id": code, "index": index[code]}}
-            for _, code, msg in capped.notes()]}]
-    doc = {"$schema": "https://json.schemastore.org/sarif-2.1.0.json", "version": "2.1.0", "runs": [run]}
+    doc = {"$schema": _SARIF_SCHEMA, "version": "2.1.0", "runs": [run]}
     return json_safe(json.dumps(doc, indent=2)) + "\n"
 
 

@@ -407,7 +407,7 @@ def test_lint_sarif_format(warned, broken):
     rules = run["tool"]["driver"]["rules"]
     ids = [rule["id"] for rule in rules]
     assert len(ids) == len(set(ids))
-    assert set(ids) == set(CODES)
+    assert set(ids) == {res["ruleId"] for res in run["results"]}      # the rules the run refers to
     for rule in rules:
         assert rule["name"] == CODES[rule["id"]].name
     results = run["results"]
@@ -421,9 +421,9 @@ def test_lint_sarif_format(warned, broken):
         assert uri.endswith(("warned.mat", "broken.mat"))
         if res["ruleId"] == "E104":
             assert (region["startLine"], region["startColumn"]) == (6, 25)
-    # Rule ids do not depend on the input: a clean run lists the same rules.
+    # A clean run describes no rule and has no result.
     clean = json.loads(matc("lint", "-f", "sarif", GRAY).stdout)
-    assert [rule["id"] for rule in clean["runs"][0]["tool"]["driver"]["rules"]] == ids
+    assert clean["runs"][0]["tool"]["driver"]["rules"] == []
     assert clean["runs"][0]["results"] == []
 
 

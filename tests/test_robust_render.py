@@ -201,7 +201,9 @@ def test_a_non_utf8_file_name_lints_in_every_format(latin1_file, fmt):
     out = r.stdout.decode("utf-8")
     assert_safe(fmt, out)
     shown = "\n".join(_strings(json.loads(out))) if fmt in ("json", "sarif") else out
-    assert "W401" in shown and "caf\\xe9 \\x1b[31m.mat" in shown
+    # SARIF names the file by a URI: its bytes, percent-encoded.
+    name = "caf%E9%20%1B%5B31m.mat" if fmt == "sarif" else "caf\\xe9 \\x1b[31m.mat"
+    assert "W401" in shown and name in shown
 
 
 def _strings(doc):
