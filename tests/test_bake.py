@@ -206,8 +206,8 @@ def test_cli_exit_codes(files):
     assert run("bake", m, "-o", str(files / "o.exr"), "--size", "x").exit_code == 2
     assert run("bake", m, "-o", str(files / "o.exr"), "--layer", "oops").exit_code == 2
     assert run("bake", m, "-o", str(files / "o.exr"), "--layer", "map_u=none").exit_code == 1
-    assert run("bake", m, "-o", str(files / "o.exr"), "--output", "audio").exit_code == 1
-    assert run("bake", m, "-o", str(files / "o.exr"), "--side", "back", "--output", "displacement").exit_code == 1
+    assert run("bake", m, "-o", str(files / "o.exr"), "--label", "audio").exit_code == 1
+    assert run("bake", m, "-o", str(files / "o.exr"), "--side", "back", "--label", "displacement").exit_code == 1
     r = run("bake", str(files / "two.mat"), "-o", str(files / "o.exr"))
     assert r.exit_code == 2 and "--material" in r.output
     assert run("bake", str(files / "two.mat"), "-m", "b", "-o", str(files / "o.exr"), "--size", "2").exit_code == 0
@@ -219,7 +219,7 @@ def test_cli_context_options(files):
     src = files / "l.mat"
     src.write_text('material l { output color(light(direct) + geometry("color_r", "", "")) }')
     out = files / "l.exr"
-    r = run("bake", str(src), "-o", str(out), "--size", "2", "--format", "float", "--light", "directional:0,0,1:1,1,1",
+    r = run("bake", str(src), "-o", str(out), "--size", "2", "--pixel-type", "float", "--light", "directional:0,0,1:1,1,1",
             "--light", "directional:0,0,1:0.5,0.5,0.5", "--layer", "color_r=0.25", "--shrink-constant", "--quiet")
     assert r.exit_code == 0, r.output
     assert r.output == ""

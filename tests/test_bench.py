@@ -130,7 +130,7 @@ def test_table_has_a_line_per_row(tmp_path):
 def test_cli_json_structure(tmp_path):
     src = tmp_path / "w.mat"
     src.write_text(WAVY, encoding="utf-8")
-    r = run_cli("bench", str(src), "--json", "--sizes", "16", "--samples", "1,4")
+    r = run_cli("bench", str(src), "--format", "json", "--sizes", "16", "--samples", "1,4")
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)
     assert doc["format"] == "matc-bench" and doc["version"] == 1
@@ -160,7 +160,7 @@ def test_cli_quick_table(tmp_path):
     (["common.mat"], 2, "E901"),
     (["checker.mat"], 1, "E700"),
     (["marble.mat", "--samples", "2"], 2, "E901"),
-    (["marble.mat", "--output", "audio"], 1, "E701"),
+    (["marble.mat", "--label", "audio"], 1, "E701"),
     (["marble.mat", "--scene", "nope.json"], 2, "E702"),
     (["nope.mat"], 2, "E112"),
 ])

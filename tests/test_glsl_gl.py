@@ -425,7 +425,7 @@ def test_cli_bake_engine_gl(tmp_path):
     for engine in ("numpy", "gl"):
         path = tmp_path / f"{engine}.exr"
         r = subprocess.run([sys.executable, "-m", "matc", "bake", str(ROOT / "stdlib_materials" / "wood.mat"),
-                            "--size", "48x32", "--engine", engine, "--format", "float", "-o", str(path),
+                            "--size", "48x32", "--engine", engine, "--pixel-type", "float", "-o", str(path),
                             "--quiet"], capture_output=True, text=True)
         assert r.returncode == 0, r.stderr
         buf = oiio.ImageBuf(str(path))

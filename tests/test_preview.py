@@ -247,7 +247,7 @@ def test_cli_writes_a_png(tmp_path):
     (["common.mat"], 2, "E901"),                               # no material
     (["checker.mat"], 1, "E700"),                              # bitmap not bound
     (["checker.mat", "--bitmap", "4=missing.png"], 2, "E703"),
-    (["marble.mat", "--output", "audio"], 1, "E701"),
+    (["marble.mat", "--label", "audio"], 1, "E701"),
     (["marble.mat", "--samples", "3"], 2, "E901"),
     (["marble.mat", "--light", "sideways"], 2, "E901"),
     (["marble.mat", "--scene", "nope.json"], 2, "E702"),

@@ -477,7 +477,7 @@ def test_glsl_from_hostile_names_is_ascii_and_valid(tmp_path, form):
 def test_bench_json_holds_no_raw_controls(tmp_path):
     name = "b\x85\u202e\x7f.mat"
     (tmp_path / name).write_text(rs.GOOD_MAT)
-    run = forked(tmp_path, ["bench", name, "--json", "--sizes", "4", "--samples", "1"], timeout=120)
+    run = forked(tmp_path, ["bench", name, "--format", "json", "--sizes", "4", "--samples", "1"], timeout=120)
     assert_kept(run)
     assert run.status == 0, run.text
     _assert_nothing_raw(run.out, "bench --json")

@@ -220,7 +220,7 @@ def test_bake_engine_gl_divides_like_the_evaluator(tmp_path):
         for engine in ("numpy", "gl"):
             out = tmp_path / f"{engine}.exr"
             r = CliRunner().invoke(cli, ["bake", str(src), "-o", str(out), "--size", "2", "--layer", "k=1,-1,0",
-                                         "--engine", engine, "--format", "float", "-q"])
+                                         "--engine", engine, "--pixel-type", "float", "-q"])
             assert r.exit_code == 0, r.output
             px = oiio.ImageInput.open(str(out)).read_image("float")[0, 0, :3]
             assert list(f32_bits(px)) == list(f32_bits(want)), (expr, engine, px)

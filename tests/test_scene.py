@@ -170,7 +170,7 @@ def test_bake_with_a_scene(files):
     assert r.exit_code == 0, r.output
     assert "N704" in r.output and "constant" in r.output       # red * light: constant on the plane
     r = CliRunner().invoke(cli, ["bake", str(files / "m.mat"), "--scene", str(files / "ok.json"), "-o", str(out),
-                                 "--output", "displacement"])
+                                 "--label", "displacement"])
     assert r.exit_code == 1 and "E701" in r.output
 
 
@@ -183,7 +183,7 @@ def test_bake_alternative_option_overrides_the_scene(files):
     sc.write_text(json.dumps({"alternative": "a"}))
     out = files / "alt.exr"
     r = CliRunner().invoke(cli, ["bake", str(src), "--scene", str(sc), "--alternative", "b", "--size", "1",
-                                 "--format", "float", "-o", str(out)])
+                                 "--pixel-type", "float", "-o", str(out)])
     assert r.exit_code == 0, r.output
     inp = oiio.ImageInput.open(str(out))
     px = np.asarray(inp.read_image(0, 0, 0, 3, "float"))

@@ -8,21 +8,10 @@ import click
 from matc import api
 from matc.runtime import engines as _engines
 from matc.diagnostics import Severity
-from matc.display import display
 from matc.limits import MAX_SAMPLES
 from matc.commands.common import show
-from matc.commands.options import FINITE, INPUT_KINDS, color_option, input_kind
-
-
-def _size(text: str) -> tuple[int, int]:
-    w, x, h = text.lower().partition("x")
-    try:
-        width = int(w)
-        height = int(h) if x else width
-    except ValueError:
-        raise click.BadParameter(f"'{display(text)}' is not W or WxH (e.g. 1024 or 2048x1024)",
-                                 param_hint="--size")
-    return width, height
+from matc.commands.options import (FINITE, INPUT_KINDS, SIZE, LABEL_RENAMES, Renamed, RenamedOptions,
+                                   color_option, input_kind)
 
 
 class _Progress:
@@ -49,20 +38,21 @@ class _Progress:
             sys.stderr.flush()
 
 
-@click.command("bake")
+@click.command("bake", cls=RenamedOptions,
+               renamed=LABEL_RENAMES + (Renamed("--format", "--pixel-type", why="--format is a report's format"),))
 @click.argument("file", type=click.Path(allow_dash=True))
-@click.option("-o", "--out", "out", required=True, type=click.Path(dir_okay=False),
+@click.option("-o", "--output", "out", required=True, type=click.Path(dir_okay=False),
               help="The texture to write: .exr (half/float, zip) or .png (8-bit).")
 @click.option("-m", "--material", help="Which material of FILE (needed when it has several).")
-@click.option("--output", "label", default="color", show_default=True,
+@click.option("--label", "label", default="color", show_default=True,
               help="Output label to bake: color, displacement (a one-channel height), or another label.")
 @click.option("--side", type=click.Choice(["front", "back"]), default="front", show_default=True)
-@click.option("--size", default="1024", show_default=True, help="W or WxH pixels.")
+@click.option("--size", type=SIZE, default="1024", show_default=True, help="W or WxH pixels.")
 @click.option("--samples", type=click.IntRange(1, MAX_SAMPLES), default=1, show_default=True,
               help="Samples per pixel, a square (1, 4, 9, 16...): a stratified grid, box-filtered.")
 @click.option("--precision", type=click.Choice(["float32", "float64"]), default="float32", show_default=True,
               help="float32: fast path; float64: the reference path.")
-@click.option("--format", "fmt", type=click.Choice(["half", "float"]), default="half", show_default=True,
+@click.option("--pixel-type", "fmt", type=click.Choice(["half", "float"]), default="half", show_default=True,
               help="EXR pixel type.")
 @click.option("--engine", default="auto", show_default=True, help=_engines.help_text())
 @click.option("--scene", type=click.Path(dir_okay=False), help="A scene file (JSON): see matc-bake(1).")
@@ -92,7 +82,7 @@ def command(file, out, material, label, side, size, samples, precision, fmt, eng
     lacks, 2 usage or I/O trouble.  No partial file is ever left behind.
     """
     from matc.runtime.bake import BakeSettings
-    width, height = _size(size)
+    width, height = size
     settings = BakeSettings(output=label, side=side, width=width, height=height, samples=samples,
                             precision=precision, format=fmt, engine=engine, shrink_constant=shrink_constant)
     options = api.ContextOptions(scene=scene, layers=layers, bitmaps=bitmaps, lights=lights,

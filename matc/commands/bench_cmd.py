@@ -9,7 +9,20 @@ import click
 from matc import api
 from matc.limits import MAX_IMAGE_SIDE, MAX_SAMPLES
 from matc.commands.common import show
-from matc.commands.options import INPUT_KINDS, color_option, context_options, input_kind
+from matc.commands.options import (INPUT_KINDS, SIZE, Renamed, RenamedOptions, color_option, context_options,
+                                   input_kind)
+
+
+def _sizes(text: str) -> list[tuple[int, int]]:
+    """--sizes: comma-separated W or WxH."""
+    parts = [p.strip() for p in text.split(",") if p.strip()]
+    if not parts:
+        raise click.BadParameter("give at least one size", param_hint="--sizes")
+    sizes = [SIZE.convert(p, None, None) for p in parts]
+    bad = [f"{w}x{h}" for w, h in sizes if not (w <= MAX_IMAGE_SIDE and h <= MAX_IMAGE_SIDE)]
+    if bad:
+        raise click.BadParameter(f"{bad[0]} has a side over {MAX_IMAGE_SIDE}", param_hint="--sizes")
+    return sizes
 
 
 def _ints(text: str, what: str, top: int) -> list[int]:
@@ -25,13 +38,14 @@ def _ints(text: str, what: str, top: int) -> list[int]:
     return vals
 
 
-@click.command("bench")
+@click.command("bench", cls=RenamedOptions,
+               renamed=(Renamed("--output", "--label"), Renamed("--json", "--format=json")))
 @click.argument("file", type=click.Path(allow_dash=True))
 @click.option("-m", "--material", help="Which material of FILE (needed when it has several).")
-@click.option("--output", "label", default="color", show_default=True, help="Output label to bake.")
+@click.option("--label", "label", default="color", show_default=True, help="Output label to bake.")
 @click.option("--side", type=click.Choice(["front", "back"]), default="front", show_default=True)
 @click.option("--sizes", default="64,128", show_default=True,
-              help="Bake sizes (square, pixels), comma-separated.")
+              help="Bake sizes, W or WxH pixels, comma-separated.")
 @click.option("--samples", "samples_", default="1,4,16", show_default=True,
               help="Samples per pixel to try (squares), comma-separated.")
 @click.option("--precision", "precisions", type=click.Choice(["float32", "float64"]), multiple=True,
@@ -43,11 +57,12 @@ def _ints(text: str, what: str, top: int) -> list[int]:
               help="Peak memory from an extra traced run (separate), from the timed run (inline), or not at all.")
 @click.option("--quick", is_flag=True,
               help="A small grid: size 64, 1 and 4 samples, memory traced inline.")
-@click.option("--json", "as_json", is_flag=True, help="Print JSON (format matc-bench, version 1) instead of a table.")
+@click.option("-f", "--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True,
+              help="table: for people; json: format matc-bench, version 1.")
 @context_options
 @click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True)
 @color_option
-def command(file, material, label, side, sizes, samples_, precisions, repeat, memory, quick, as_json, scene,
+def command(file, material, label, side, sizes, samples_, precisions, repeat, memory, quick, fmt, scene,
             layers, bitmaps, lights, environment, time_, input_format, color):
     """Bake FILE's material at a grid of settings (precision, samples per pixel,
     alternative path, size) and report, per bake, wall time, peak memory, and
@@ -56,10 +71,10 @@ def command(file, material, label, side, sizes, samples_, precisions, repeat, me
     Exit status: 0 measured, 1 the material has errors or reads what the
     context lacks, 2 usage or I/O trouble.
     """
-    size_list = _ints(sizes, "--sizes", MAX_IMAGE_SIDE)
+    size_list = _sizes(sizes)
     sample_list = _ints(samples_, "--samples", MAX_SAMPLES)
     if quick:
-        size_list, sample_list, memory = [64], [1, 4], "inline"
+        size_list, sample_list, memory = [(64, 64)], [1, 4], "inline"
     options = api.ContextOptions(scene=scene, layers=layers, bitmaps=bitmaps, lights=lights,
                                  environment=environment, time=time_)
     tty = sys.stderr.isatty()
@@ -82,7 +97,7 @@ def command(file, material, label, side, sizes, samples_, precisions, repeat, me
         raise SystemExit(res.exit_status())
     from matc.runtime.benchmark import format_table, to_json
     name = None if file == "-" else file
-    if as_json:
+    if fmt == "json":
         from matc.display import json_safe
         click.echo(json_safe(json.dumps(to_json(res.bench, name), indent=2, allow_nan=False)))
     else:

@@ -6,7 +6,7 @@ import click
 from matc import api
 from matc.diagnostics import MatcError, Severity, exit_status
 from matc.commands.common import guard_outputs, show, write_file, write_output
-from matc.commands.options import INPUT_KINDS, color_option, input_kind
+from matc.commands.options import INPUT_KINDS, Renamed, RenamedOptions, color_option, input_kind
 
 TARGETS = ["bytes", "json"]
 
@@ -17,7 +17,7 @@ def _targets():
     return TARGETS + (["glsl"] if importlib.util.find_spec("matc.backends.glsl") else [])
 
 
-@click.command("compile")
+@click.command("compile", cls=RenamedOptions, renamed=(Renamed("--glsl-output", "--glsl-label"),))
 @click.argument("files", nargs=-1, required=True, type=click.Path(allow_dash=True))
 @click.option("-t", "--target", type=click.Choice(_targets()), default="bytes", show_default=True,
               help="Back-end to emit.")
@@ -42,7 +42,7 @@ def _targets():
               default="functions", show_default=True,
               help="glsl: functions to paste into a shader, or a complete fragment shader, compute "
                    "shader baking an image, or compute shader over a buffer of points (see matc-glsl(7)).")
-@click.option("--glsl-output", default="color", show_default=True,
+@click.option("--glsl-label", "glsl_output", default="color", show_default=True,
               help="glsl: the output label a complete shader computes.")
 @click.option("--glsl-side", type=click.Choice(["front", "back"]), default="front", show_default=True,
               help="glsl: the side a compute shader bakes.")

@@ -2,8 +2,11 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import click
+
+from matc.display import display
 
 INPUT_KINDS = click.Choice(["auto", "mat", "json", "bytes", "vml"])
 
@@ -55,3 +58,90 @@ def context_options(f):
     for o in reversed(opts):
         f = o(f)
     return f
+
+
+class Size(click.ParamType):
+    """W or WxH pixels (``1024``, ``2048x1024``), as every command that makes
+    an image takes it; the settings check the bounds."""
+    name = "WxH"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, tuple):
+            return value
+        w, x, h = str(value).lower().partition("x")
+        try:
+            width = int(w)
+            height = int(h) if x else width
+        except ValueError:
+            self.fail(f"'{display(str(value))}' is not W or WxH (e.g. 256 or 300x200)", param, ctx)
+        if width < 1 or height < 1:
+            self.fail(f"'{display(str(value))}' is not a size: both sides must be at least 1", param, ctx)
+        return width, height
+
+
+SIZE = Size()
+
+
+@dataclass(frozen=True)
+class Renamed:
+    """An option that has a new name; the old one still works, with a warning.
+    ``only_with``: the old name is the deprecated one only when one of these
+    options is given too (bake's --output was the label while -o/--out named
+    the file; alone, --output is now the file)."""
+    old: str
+    new: str
+    only_with: tuple[str, ...] = ()
+    why: str = ""
+
+
+def _given(args: list[str]) -> set[str]:
+    names = set()
+    for a in args:
+        if a.startswith("--"):
+            names.add(a.partition("=")[0])
+        elif a.startswith("-") and len(a) > 1:
+            names.update("-" + ch for ch in a[1:])
+    return names
+
+
+def rewrite_renamed(args: list[str], renamed: tuple[Renamed, ...]) -> tuple[list[str], list[Renamed]]:
+    """``args`` with each old option name replaced by its new one, and the
+    renames that were used (in order, once each).  Nothing after ``--``."""
+    cut = args.index("--") if "--" in args else len(args)
+    given = _given(args[:cut])
+    out, used = [], []
+    for a in args[:cut]:
+        name, eq, value = a.partition("=") if a.startswith("--") else (a, "", "")
+        rule = next((r for r in renamed if r.old == name and (not r.only_with or given & set(r.only_with))), None)
+        if rule is None:
+            out.append(a)
+            continue
+        out.append(rule.new + eq + value)
+        if rule not in used:
+            used.append(rule)
+    return out + args[cut:], used
+
+
+class RenamedOptions(click.Command):
+    """A command that still takes the old names of its renamed options, and
+    says on stderr which to use instead."""
+
+    def __init__(self, *args, renamed: tuple[Renamed, ...] = (), **kwargs):
+        super().__init__(*args, **kwargs)
+        self.renamed = renamed
+
+    def parse_args(self, ctx, args):
+        args, used = rewrite_renamed(list(args), self.renamed)
+        for r in used:
+            click.echo(f"matc {self.name}: warning: {r.old} is deprecated; use {r.new.replace('=', ' ')}"
+                       + (f" ({r.why})" if r.why else ""), err=True)
+        return super().parse_args(ctx, args)
+
+
+#: bake and preview: -o/--output is the file to write (--out its old name);
+#: the output label is --label (--output's old meaning, still read so when
+#: -o or --out names the file).
+LABEL_RENAMES = (
+    Renamed("--output", "--label", only_with=("-o", "--out"), why="-o/--output is the file to write"),
+    Renamed("--out", "--output"),
+)

@@ -6,17 +6,18 @@ import click
 from matc import api
 from matc.limits import MAX_PREVIEW_SIZE, MAX_SAMPLES
 from matc.commands.common import show
-from matc.commands.options import INPUT_KINDS, color_option, context_options, input_kind
+from matc.commands.options import (INPUT_KINDS, LABEL_RENAMES, SIZE, RenamedOptions, color_option,
+                                   context_options, input_kind)
 
 
-@click.command("preview")
+@click.command("preview", cls=RenamedOptions, renamed=LABEL_RENAMES)
 @click.argument("file", type=click.Path(allow_dash=True))
-@click.option("-o", "--out", "out", required=True, type=click.Path(dir_okay=False),
+@click.option("-o", "--output", "out", required=True, type=click.Path(dir_okay=False),
               help="The image to write: .png (8-bit sRGB) or .exr (linear half).")
 @click.option("-m", "--material", help="Which material of FILE (needed when it has several).")
-@click.option("--output", "label", default="color", show_default=True, help="Output label to show.")
-@click.option("--size", type=click.IntRange(1, MAX_PREVIEW_SIZE), default=256, show_default=True,
-              help="Width and height in pixels.")
+@click.option("--label", "label", default="color", show_default=True, help="Output label to show.")
+@click.option("--size", type=SIZE, default="256", show_default=True,
+              help=f"W or WxH pixels (at most {MAX_PREVIEW_SIZE} a side); the sphere fits the shorter side.")
 @click.option("--samples", type=click.IntRange(1, MAX_SAMPLES), default=4, show_default=True,
               help="Samples per pixel, a square (1, 4, 9, 16...): a stratified grid, box-filtered.")
 @click.option("--precision", type=click.Choice(["float32", "float64"]), default="float32", show_default=True)
@@ -35,7 +36,7 @@ def command(file, out, material, label, size, samples, precision, cutaway, alter
     context lacks, 2 usage or I/O trouble.  No partial file is left behind.
     """
     from matc.runtime.preview import PreviewSettings
-    settings = PreviewSettings(size=size, samples=samples, output=label, precision=precision, cutaway=cutaway)
+    settings = PreviewSettings(size=size[0], height=size[1], samples=samples, output=label, precision=precision, cutaway=cutaway)
     options = api.ContextOptions(scene=scene, layers=layers, bitmaps=bitmaps, lights=lights, environment=environment,
                              time=time_, alternative=alternative)
     res = api.render_preview(file, out, settings=settings, material=material, context=options,

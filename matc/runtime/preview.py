@@ -77,14 +77,20 @@ CUTAWAY = ("auto", "always", "never")
 
 @dataclass(frozen=True)
 class PreviewSettings:
-    size: int = 256
+    size: int = 256                  # the width, and the height unless height is given
     samples: int = 4
     output: str = "color"
     precision: str = "float32"
     cutaway: str = "auto"
+    height: Optional[int] = None
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(width, height) in pixels."""
+        return self.size, self.size if self.height is None else self.height
 
     def check(self) -> None:
-        bad = image_size_problems(self.size, self.size, self.samples, MAX_SIZE)
+        bad = image_size_problems(*self.shape, self.samples, MAX_SIZE)
         if self.precision not in PRECISIONS:
             bad.append(f"precision must be float32 or float64, not '{self.precision}'")
         if self.cutaway not in CUTAWAY:
@@ -129,18 +135,23 @@ def checker(x, y):
     return np.where(ok[:, None], out, np.asarray(CHECKER_MEAN))
 
 
-def sample_grid(size: int, samples: int, rows: tuple[int, int]):
-    """World (x, y) of every sample of pixel rows ``rows``, ordered by row,
-    column, then sample (so a reshape to (rows, size, samples) box-filters)."""
+def sample_grid(size: int, samples: int, rows: tuple[int, int], height: Optional[int] = None):
+    """World (x, y) of every sample of pixel rows ``rows`` of a ``size`` wide
+    (by ``height``, default square) image, ordered by row, column, then sample
+    (so a reshape to (rows, size, samples) box-filters).  The view spans
+    2 VIEW_HALF across the shorter side, centred; a square's grid is exactly
+    what it always was (the aspect factors are 1.0)."""
+    height = size if height is None else height
+    short = min(size, height)
     off = sample_offsets(samples)
     k = len(off)
     y0, y1 = rows
     xs = (np.arange(size, dtype=np.float64)[:, None] + off[None, :]) / size      # (W, k)
-    ys = (np.arange(y0, y1, dtype=np.float64)[:, None] + off[None, :]) / size    # (R, k)
+    ys = (np.arange(y0, y1, dtype=np.float64)[:, None] + off[None, :]) / height  # (R, k)
     nr = y1 - y0
     x = np.broadcast_to(xs[None, :, None, :], (nr, size, k, k)).reshape(-1)
     y = np.broadcast_to(ys[:, None, :, None], (nr, size, k, k)).reshape(-1)
-    return (2.0 * x - 1.0) * VIEW_HALF, (1.0 - 2.0 * y) * VIEW_HALF
+    return (2.0 * x - 1.0) * (VIEW_HALF * (size / short)), (1.0 - 2.0 * y) * (VIEW_HALF * (height / short))
 
 
 def classify(x, y, front: bool, back: bool, cut: bool):
@@ -246,7 +257,7 @@ def see_backdrop(material: Material, output: str, side: str, context: BakeContex
 
 def render(material: Material, settings: PreviewSettings = PreviewSettings(),
            context: Optional[BakeContext] = None) -> np.ndarray:
-    """The preview's linear colour, (size, size, 3) float64; NaN pixels are NAN_COLOR.
+    """The preview's linear colour, (height, width, 3) float64; NaN pixels are NAN_COLOR.
     Raises MatcError for what the context lacks (E700/E703) or a missing output (E701)."""
     from matc.runtime.evaluate import check_context
     settings.check()
@@ -267,13 +278,13 @@ def render(material: Material, settings: PreviewSettings = PreviewSettings(),
             prepared[side] = (m, swapped)
     if diags:
         raise MatcError(diags)
-    size, k2 = settings.size, settings.samples
-    out = np.empty((size, size, 3), dtype=np.float64)
+    (size, height), k2 = settings.shape, settings.samples
+    out = np.empty((height, size, 3), dtype=np.float64)
     step = max(1, BAND_SAMPLES // (size * k2))
     with np.errstate(all="ignore"):
-        for y0 in range(0, size, step):
-            y1 = min(size, y0 + step)
-            x, y = sample_grid(size, k2, (y0, y1))
+        for y0 in range(0, height, step):
+            y1 = min(height, y0 + step)
+            x, y = sample_grid(size, k2, (y0, y1), height)
             kind = classify(x, y, has_front, has_back, cut)
             col = np.empty((len(x), 3), dtype=np.float64)
             bg = kind == 0
