@@ -1,0 +1,153 @@
+"""The pre-commit hooks (.pre-commit-hooks.yaml), end to end: `pre-commit
+try-repo` on this repository from a scratch git repository.
+
+pre-commit installs matc (and lark, click, numpy, OpenImageIO) into an
+environment of its own with pip, so this needs the package index: away from
+CI, where that fails, the test is skipped saying so; in CI (CI=true) it
+fails.  The GitHub Action (action.yml) is checked for what it must say."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+GOOD = "material red {\n    output color(front: rgb(1, 0, 0))\n}\n"
+UGLY = "material red {output color(front:rgb(1,0,0))}\n"
+BAD = "material m {\n    output color(front: nowhere)\n}\n"
+
+
+def _git(*args, cwd):
+    return subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, check=True, timeout=60)
+
+
+@pytest.fixture(scope="module")
+def pre_commit_home(tmp_path_factory):
+    """One cache of hook environments for the module: the hooks share one."""
+    if shutil.which("git") is None:
+        pytest.skip("git is not installed")
+    try:
+        import pre_commit  # noqa: F401
+    except ImportError:
+        pytest.skip("pre-commit is not installed (pip install -e '.[test]' installs it)")
+    return tmp_path_factory.mktemp("pre-commit-home")
+
+
+@pytest.fixture
+def scratch(tmp_path):
+    repo = tmp_path / "project"
+    repo.mkdir()
+    _git("init", "-q", cwd=repo)
+    return repo
+
+
+def try_repo(repo: Path, home: Path, *args: str):
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("GIT_", "PRE_COMMIT"))}
+    env.update(PRE_COMMIT_HOME=str(home), PRE_COMMIT_COLOR="never", MATC_DEBUG="")
+    r = subprocess.run([sys.executable, "-m", "pre_commit", "try-repo", str(ROOT), *args], cwd=repo, env=env,
+                       capture_output=True, text=True, timeout=1200)
+    out = r.stdout + r.stderr
+    if "An unexpected error has occurred" in out and "Installing environment" in out:
+        log = (home / "pre-commit.log").read_text(errors="replace")[-3000:] if (home / "pre-commit.log").exists() \
+            else out[-3000:]
+        if os.environ.get("CI"):
+            pytest.fail(f"pre-commit could not install the hooks' environment:\n{log}")
+        pytest.skip("pre-commit could not install matc into its hook environment (it needs the package "
+                    f"index, which CI reaches): {log.strip().splitlines()[-1] if log.strip() else out}")
+    return r.returncode, out
+
+
+def _stage(repo: Path, files: dict[str, str]):
+    for name, text in files.items():
+        (repo / name).write_text(text)
+    _git("add", *files, cwd=repo)
+
+
+def test_hooks_fail_on_findings_and_reformat(scratch, pre_commit_home):
+    _stage(scratch, {"bad.mat": BAD, "ugly.mat": UGLY, "notes.txt": "material x {\n"})
+    status, out = try_repo(scratch, pre_commit_home, "--all-files")
+    assert status == 1, out
+    # matc-lint ran on the .mat files only, and said what is wrong where.
+    assert "matc lint" in out and "bad.mat:2:25: error:" in out and "[E104]" in out, out
+    assert "notes.txt" not in out
+    # matc-fmt rewrote the file it could, as pre-commit shows.
+    assert "files were modified by this hook" in out, out
+    assert (scratch / "ugly.mat").read_text() == GOOD
+    assert (scratch / "bad.mat").read_text() == BAD
+
+
+def test_hooks_pass_on_clean_files(scratch, pre_commit_home):
+    _stage(scratch, {"good.mat": GOOD})
+    status, out = try_repo(scratch, pre_commit_home, "--all-files")
+    assert status == 0, out
+    assert out.count("Passed") == 2, out
+
+
+def test_one_hook_by_id(scratch, pre_commit_home):
+    _stage(scratch, {"ugly.mat": UGLY})
+    status, out = try_repo(scratch, pre_commit_home, "matc-lint", "--all-files")
+    assert status == 0, out                    # lint finds nothing wrong with the layout
+    assert "matc fmt" not in out and (scratch / "ugly.mat").read_text() == UGLY
+
+
+def test_hooks_file_declares_both_hooks():
+    text = (ROOT / ".pre-commit-hooks.yaml").read_text()
+    for hook in ("matc-lint", "matc-fmt"):
+        assert f"- id: {hook}" in text
+    assert text.count("language: python") == 2 and text.count("files: '\\.mat$'") == 2
+
+
+# --------------------------------------------------------------------------- the GitHub Action
+
+def test_action_is_composite_lints_with_annotations_and_writes_sarif():
+    text = (ROOT / "action.yml").read_text()
+    assert "using: composite" in text or "using: 'composite'" in text or 'using: "composite"' in text
+    assert "--format github" in text and "--format sarif" in text
+    assert "pip install" in text and "inputs.sarif-file" in text
+    readme = (ROOT / "README.md").read_text()
+    assert "github/codeql-action/upload-sarif" in readme and "sarif_file:" in readme
+
+
+def _action():
+    yaml = pytest.importorskip("yaml")
+    return yaml.safe_load((ROOT / "action.yml").read_text())
+
+
+def _run_lint_step(tmp_path, **inputs):
+    """The action's lint step, run by bash as a runner runs it: its inputs in
+    the environment (defaults, then ``inputs``), matc already installed."""
+    action = _action()
+    step = next(s for s in action["runs"]["steps"] if s.get("id") == "lint")
+    assert "${{" not in step["run"]              # inputs come through the environment only
+    values = {name: spec.get("default", "") for name, spec in action["inputs"].items()} | inputs
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "GITHUB_OUTPUT": str(tmp_path / "github_output")}
+    for var, expr in step["env"].items():
+        env[var] = values[expr.removeprefix("${{ inputs.").removesuffix(" }}")]
+    return subprocess.run(["bash", "-e", "-c", step["run"]], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=120)
+
+
+def test_action_lint_step_annotates_and_writes_sarif(tmp_path):
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "bad.mat").write_text(BAD)
+    (tmp_path / "my good.mat").write_text(GOOD)
+    r = _run_lint_step(tmp_path)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert r.stdout.startswith("::error file=sub/bad.mat,line=2,col=25"), r.stdout
+    doc = json.loads((tmp_path / "matc.sarif").read_text())
+    assert [res["ruleId"] for res in doc["runs"][0]["results"]] == ["E104"]
+    assert "sarif-file=matc.sarif" in (tmp_path / "github_output").read_text()
+
+
+def test_action_lint_step_passes_clean_files_and_fails_on_no_match(tmp_path):
+    (tmp_path / "my good.mat").write_text(GOOD)
+    r = _run_lint_step(tmp_path, **{"sarif-file": "report.sarif"})
+    assert r.returncode == 0 and r.stdout == "", r.stdout + r.stderr
+    assert json.loads((tmp_path / "report.sarif").read_text())["runs"][0]["results"] == []
+    r = _run_lint_step(tmp_path, files="nothing/*.mat")
+    assert r.returncode == 1 and r.stdout.startswith("::error title=matc lint::no file matches"), r.stdout
