@@ -171,5 +171,6 @@ def test_cli_errors_are_diagnostics_not_tracebacks(args, rc, code):
 
 
 def test_cli_bad_lists_are_usage_errors():
-    r = run_cli("bench", str(STDLIB / "marble.mat"), "--sizes", "64x64")
-    assert r.returncode == 2 and "Traceback" not in r.stderr
+    for sizes in ("64y64", "64x", "0x4", ","):            # 64x64 is a size (W or WxH, as bake takes)
+        r = run_cli("bench", str(STDLIB / "marble.mat"), "--sizes", sizes)
+        assert r.returncode == 2 and "Traceback" not in r.stderr and "--sizes" in r.stderr, (sizes, r.stderr)

@@ -18,7 +18,10 @@ def _sizes(text: str) -> list[tuple[int, int]]:
     parts = [p.strip() for p in text.split(",") if p.strip()]
     if not parts:
         raise click.BadParameter("give at least one size", param_hint="--sizes")
-    sizes = [SIZE.convert(p, None, None) for p in parts]
+    try:
+        sizes = [SIZE.convert(p, None, None) for p in parts]
+    except click.BadParameter as e:
+        raise click.BadParameter(e.message, param_hint="--sizes") from None
     bad = [f"{w}x{h}" for w, h in sizes if not (w <= MAX_IMAGE_SIDE and h <= MAX_IMAGE_SIDE)]
     if bad:
         raise click.BadParameter(f"{bad[0]} has a side over {MAX_IMAGE_SIDE}", param_hint="--sizes")
