@@ -238,20 +238,32 @@ def _uri_path(path: str, safe: str) -> str:
     return quote(os.fsencode(path), safe=safe)
 
 
+def _place(file: str) -> Optional[tuple[str, bool]]:
+    """Where a file is, as CI tools name it: (its path with / separators,
+    normalised, relative to the working directory when it is under it, and
+    whether it is), or None for standard input."""
+    from matc.system.inputs import source_name     # it imports this module
+    if file == source_name("-"):
+        return None
+    cwd = Path.cwd()
+    path = Path(os.path.normpath(cwd / file))     # an absolute file stays as it is
+    try:
+        return path.relative_to(cwd).as_posix(), True
+    except ValueError:
+        return path.as_posix(), False
+
+
 def sarif_artifact_location(file: str) -> dict:
     """A file as SARIF names it: a percent-encoded URI relative to %SRCROOT%
     (the working directory) when the file is under it, else an absolute
     ``file:`` URI; standard input as "stdin" under the STDIN base id."""
-    from matc.system.inputs import source_name     # it imports this module
-    if file == source_name("-"):
+    place = _place(file)
+    if place is None:
         return {"uri": "stdin", "uriBaseId": STDIN_BASE}
-    cwd = Path.cwd()
-    path = Path(os.path.normpath(cwd / file))     # an absolute file stays as it is
-    try:
-        relative = path.relative_to(cwd)
-    except ValueError:
-        return {"uri": _file_uri(path)}
-    return {"uri": _uri_path(relative.as_posix(), safe="/"), "uriBaseId": SRCROOT}
+    path, relative = place
+    if relative:
+        return {"uri": _uri_path(path, safe="/"), "uriBaseId": SRCROOT}
+    return {"uri": _file_uri(Path(path))}
 
 
 def _file_uri(path: Path) -> str:
@@ -342,19 +354,23 @@ def _gh_escape(s: str, prop: bool = False) -> str:
 
 
 def format_github(diags: Iterable[Diagnostic]) -> str:
+    """GitHub Actions workflow commands, one a line: a file as its path from
+    the working directory (the checkout), normalised, as GitHub matches it."""
     capped = _Capped(diags)
     out = []
     for d in capped.shown:
         kind = {Severity.ERROR: "error", Severity.WARNING: "warning", Severity.NOTE: "notice"}[d.level]
         props = []
-        if d.span:
-            props += [f"file={_gh_escape(_file(d.span.file), True)}", f"line={d.span.line}", f"col={d.span.col}"]
+        place = _place(d.span.file) if d.span else None     # standard input annotates no file
+        if place:
+            props += [f"file={_gh_escape(_file(place[0]), True)}", f"line={d.span.line}", f"col={d.span.col}"]
             if d.span.end_line:
                 props += [f"endLine={d.span.end_line}", f"endColumn={d.span.end_col}"]
         props.append(f"title={_gh_escape(d.code + ' ' + d.rule.name, True)}")
         out.append(f"::{kind} {','.join(props)}::{_gh_escape(_message(d.message))}")
     for f, code, msg in capped.notes():
-        props = ([f"file={_gh_escape(_file(f), True)}"] if f is not None else []) + \
+        place = _place(f) if f is not None else None
+        props = ([f"file={_gh_escape(_file(place[0]), True)}"] if place else []) + \
             [f"title={_gh_escape(code + ' not shown', True)}"]
         out.append(f"::notice {','.join(props)}::{_gh_escape(msg)}")
     return "\n".join(out) + ("\n" if out else "")

@@ -238,3 +238,14 @@ def test_github_commands_for_a_real_file(project):
     assert any(line.startswith("::error file=my file#1.mat,line=3,col=") and "[" not in line for line in lines)
     assert any(line.startswith("::error title=E112 read-error::cannot read missing.mat") for line in lines)
     assert all(re.match(r"^::(error|warning|notice) [^\n]*::\S", line) for line in lines), lines
+
+
+def test_github_names_files_from_the_checkout_root(project):
+    """However a path was spelled, an annotation names the file as GitHub
+    matches it: relative to the working directory (the checkout), normalised;
+    standard input annotates no file."""
+    r = matc("lint", "--format", "github", "./sub dir/../my file#1.mat", project / "sub dir" / "b.mat", "-",
+             cwd=project, input=FINDINGS.encode())
+    files = [re.match(r"^::\w+ (?:file=([^,]*),)?", line).group(1) for line in r.stdout.decode().splitlines()]
+    assert set(files) == {"my file#1.mat", "sub dir/b.mat", None}, files
+    assert all(not line.startswith(("::error line", "::warning line")) for line in r.stdout.decode().splitlines())
