@@ -49,8 +49,13 @@ def scratch(tmp_path):
 def try_repo(repo: Path, home: Path, *args: str):
     env = {k: v for k, v in os.environ.items() if not k.startswith(("GIT_", "PRE_COMMIT"))}
     env.update(PRE_COMMIT_HOME=str(home), PRE_COMMIT_COLOR="never", MATC_DEBUG="")
-    r = subprocess.run([sys.executable, "-m", "pre_commit", "try-repo", str(ROOT), *args], cwd=repo, env=env,
-                       capture_output=True, text=True, timeout=1200)
+    try:
+        r = subprocess.run([sys.executable, "-m", "pre_commit", "try-repo", str(ROOT), *args], cwd=repo, env=env,
+                           capture_output=True, text=True, timeout=1200)
+    except subprocess.TimeoutExpired:
+        if os.environ.get("CI"):
+            raise
+        pytest.skip("pre-commit took over 20 minutes installing its hook environment (no package index?)")
     out = r.stdout + r.stderr
     if "An unexpected error has occurred" in out and "Installing environment" in out:
         log = (home / "pre-commit.log").read_text(errors="replace")[-3000:] if (home / "pre-commit.log").exists() \
