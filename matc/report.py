@@ -245,12 +245,22 @@ def _place(file: str) -> Optional[tuple[str, bool]]:
     from matc.system.inputs import source_name     # it imports this module
     if file == source_name("-"):
         return None
-    cwd = Path.cwd()
+    cwd = _cwd()
+    if cwd is None:
+        path = Path(os.path.normpath(file))
+        return path.as_posix(), not path.is_absolute()
     path = Path(os.path.normpath(cwd / file))     # an absolute file stays as it is
     try:
         return path.relative_to(cwd).as_posix(), True
     except ValueError:
         return path.as_posix(), False
+
+
+def _cwd() -> Optional[Path]:
+    try:
+        return Path.cwd()
+    except OSError:          # the working directory was removed
+        return None
 
 
 def sarif_artifact_location(file: str) -> dict:
@@ -328,8 +338,11 @@ def format_sarif(diags: Iterable[Diagnostic]) -> str:
     notifications += [{"level": "note", "message": {"text": msg}, "associatedRule": {"id": code, "index": index[code]}}
                       for _, code, msg in capped.notes()]
     failed = any(d.exit_class == TROUBLE for d in capped.all)
-    bases = {SRCROOT: {"uri": _file_uri(Path.cwd()).rstrip("/") + "/",
-                       "description": {"text": "The directory matc ran in."}}}
+    bases = {SRCROOT: {"description": {"text": "The directory matc ran in."}}}
+    cwd = _cwd()
+    if cwd is not None:
+        root = _file_uri(cwd)
+        bases[SRCROOT]["uri"] = root if root.endswith("/") else root + "/"
     if any(loc["physicalLocation"]["artifactLocation"].get("uriBaseId") == STDIN_BASE
            for r in results for loc in r["locations"] + r.get("relatedLocations", [])):
         bases[STDIN_BASE] = {"description": {"text": "Standard input: matc read this text from a pipe, not a file."}}

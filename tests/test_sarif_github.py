@@ -249,3 +249,19 @@ def test_github_names_files_from_the_checkout_root(project):
     files = [re.match(r"^::\w+ (?:file=([^,]*),)?", line).group(1) for line in r.stdout.decode().splitlines()]
     assert set(files) == {"my file#1.mat", "sub dir/b.mat", None}, files
     assert all(not line.startswith(("::error line", "::warning line")) for line in r.stdout.decode().splitlines())
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="a working directory in use cannot be removed there")
+def test_a_removed_working_directory_still_makes_a_report(tmp_path, monkeypatch):
+    import matc.report
+    gone = tmp_path / "gone"
+    gone.mkdir()
+    monkeypatch.chdir(gone)
+    gone.rmdir()
+    diags = [Diagnostic("E104", "m", Span("a b.mat", 1, 1, 1, 2)), Diagnostic("E104", "m", Span("/x.mat", 1, 1, 1, 2))]
+    doc = json.loads(matc.report.format_sarif(diags))
+    run = doc["runs"][0]
+    assert "uri" not in run["originalUriBaseIds"]["%SRCROOT%"]
+    assert [a["uri"] for a in _locations(doc)] == ["a%20b.mat", "file:///x.mat"]
+    _validate_schema(doc)
+    assert "file=a b.mat," in matc.report.format_github(diags)
