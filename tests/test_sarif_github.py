@@ -187,6 +187,10 @@ def _multitool() -> str:
 
 
 def test_microsofts_validator_with_github_rules_finds_no_error(project, tmp_path):
+    """The GitHub rules (GHxxxx) and the SARIF rules (SARIFxxxx, the schema's
+    and the spec's): "Gh;Sarif", because version 5.7.0's option parser
+    refuses a --rule-kind of one value.  Its exit status is 0 whatever it
+    finds, so its own log is read."""
     tool = _multitool()
     r, doc = _sarif(project, "my file#1.mat", "sub dir/b.mat", "../outside.mat", "missing.mat", "-",
                     input=FINDINGS.encode())
