@@ -128,7 +128,7 @@ def test_table_has_a_line_per_row(tmp_path):
 def test_cli_json_structure(tmp_path):
     src = tmp_path / "w.mat"
     src.write_text(WAVY, encoding="utf-8")
-    r = run_cli("bench", str(src), "--json", "--sizes", "16", "--samples", "1,4")
+    r = run_cli("bench", str(src), "--format", "json", "--sizes", "16", "--samples", "1,4")
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)
     assert doc["format"] == "matc-bench" and doc["version"] == 1
@@ -158,7 +158,7 @@ def test_cli_quick_table(tmp_path):
     (["common.mat"], 2, "E901"),
     (["checker.mat"], 1, "E700"),
     (["marble.mat", "--samples", "2"], 2, "E901"),
-    (["marble.mat", "--output", "audio"], 1, "E701"),
+    (["marble.mat", "--label", "audio"], 1, "E701"),
     (["marble.mat", "--scene", "nope.json"], 2, "E702"),
     (["nope.mat"], 2, "E112"),
 ])
@@ -169,5 +169,6 @@ def test_cli_errors_are_diagnostics_not_tracebacks(args, rc, code):
 
 
 def test_cli_bad_lists_are_usage_errors():
-    r = run_cli("bench", str(STDLIB / "marble.mat"), "--sizes", "64x64")
-    assert r.returncode == 2 and "Traceback" not in r.stderr
+    for sizes in ("64y64", "64x", "0x4", ","):            # 64x64 is a size (W or WxH, as bake takes)
+        r = run_cli("bench", str(STDLIB / "marble.mat"), "--sizes", sizes)
+        assert r.returncode == 2 and "Traceback" not in r.stderr and "--sizes" in r.stderr, (sizes, r.stderr)
