@@ -34,7 +34,7 @@ from matc.runtime.bake import BakeSettings, bake_array, bake_to_file  # noqa: E4
 from matc.compiler import compile_paths  # noqa: E402
 from matc.runtime.context import BakeContext  # noqa: E402
 from matc.runtime.evaluate import evaluate, output_root, plane_points  # noqa: E402
-from matc.semantics.rules import RULES, SCALAR  # noqa: E402
+from matc.semantics.table import constant_value  # noqa: E402
 
 MATERIAL = ROOT / "stdlib_materials" / "marble.mat"
 
@@ -95,7 +95,7 @@ def naive_value(material: ir.Material, root: int, u: float, v: float, ctx: BakeC
             r = tuple(t + a for t, a in zip(total, ctx.environment.color))
         else:
             ins = {i: val(i) for i in ir.refs(f)}
-            r = RULES[f.TYPE].constant(SCALAR, f, ins)
+            r = constant_value(f, ins)
         memo[fid] = r
         return r
 

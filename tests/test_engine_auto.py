@@ -20,7 +20,7 @@ from matc.runtime import bake
 
 from matc.runtime import engines
 
-from matc.semantics import noise
+from matc.runtime import noise
 from matc.runtime.bake import BakeSettings, bake_array, bake_to_file, resolve_engine
 from matc.cli import cli
 from matc.compiler import compile_paths

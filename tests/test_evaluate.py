@@ -15,7 +15,8 @@ from matc.frontend.loader import load_source
 from matc.ir.fragments import (Alternative, Blender, BlendType, Color, Geometry, Material, Output, Ramp, RampChannel,
                      RampPoint, RampType, Texture)
 from matc.passes import run_pipeline
-from matc.semantics.rules import SCALAR, ramp as ramp_rule
+from matc.semantics.ramp import ramp as ramp_rule
+from matc.semantics.xp import SCALAR
 
 F32, F64 = np.float32, np.float64
 

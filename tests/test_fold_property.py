@@ -29,7 +29,7 @@ from matc.ir.fragments import (Alternative, Animation, Blender, BlendType, Clamp
                      Light, LightType, Material, Matrix, Noise, NoiseType, Output, Ramp, RampChannel,
                      RampPoint, RampType, Reflection, Texture, Transparency, View, Volume)
 from matc.passes import run_pipeline, validate
-from matc.semantics.rules import constant_value
+from matc.semantics.table import constant_value
 
 EXAMPLES = int(os.environ.get("MATC_FOLD_EXAMPLES", "200"))
 SETTINGS = settings(max_examples=EXAMPLES, deadline=None,

@@ -499,13 +499,13 @@ def test_fragment_form_draws_the_evaluator_values(name, version):
 
 @pytest.mark.parametrize("kind", [0, 1, 2, 3])
 def test_noise_matches_noise_module_everywhere(kind):
-    """The four noise types against matc.semantics.noise in float32, at coordinates of
+    """The four noise types against matc.runtime.noise in float32, at coordinates of
     every sign and magnitude (the lattice wraps, the cell index of negative
     coordinates, 1e7 and beyond where float32 has no fraction left)."""
     require_gl()
     from matc.runtime.gl_engine import evaluate_gl
     from matc.ir.fragments import Noise, NoiseType, Output, View
-    from matc.semantics.noise import noise_value
+    from matc.runtime.noise import noise_value
     rng = np.random.default_rng(kind)
     n = 20000
     pts3 = np.concatenate([rng.uniform(-300, 300, (n, 3)), rng.uniform(-1e8, 1e8, (n // 4, 3)),

@@ -35,7 +35,7 @@ from matc.runtime.evaluate import evaluate
 from matc.ir.fragments import (Blender, BlendType, Clamp, Color, Geometry, Material, Matrix, Output, Program,
                      Ramp, RampChannel, RampPoint, RampType)
 from matc.passes import run_pipeline, validate
-from matc.semantics.rules import constant_value
+from matc.semantics.table import constant_value
 
 ROOT = Path(__file__).resolve().parent.parent
 INF, NAN = math.inf, math.nan

@@ -13,7 +13,7 @@ first time the body uses it, so ``fn sq(x) = x * x`` makes one fragment for x.
 
 Where a constant is required (clamp limits, ramp points, matrix entries, light
 falloff, ...), the expression is lowered into a scratch graph and evaluated
-with the shared fragment semantics (matc.semantics.rules), so constants mean exactly
+with the shared fragment semantics (matc.semantics), so constants mean exactly
 what the same expression would compute at run time.
 """
 from __future__ import annotations
@@ -26,7 +26,7 @@ from typing import Optional
 from matc.ir import fragments as ir
 from matc.diagnostics import Note, diag
 from matc.ir.fragments import Span
-from matc.semantics.rules import constant_value
+from matc.semantics.table import constant_value
 from matc.frontend import ast as A
 from matc.frontend.builtins import (BLEND_SYMBOLS, BUILTINS, CONSTANT_NAMES, ENUM_WORDS, OUTPUT_PARAMS,
                        REQUIRED, Param)

@@ -1,8 +1,8 @@
 """Constant folding and exact algebraic identities.
 
-Every value the folder computes comes from ``semantics`` (``constant_value`` and
-the helpers it is built from): there is one table of what fragments compute,
-and the runtime reads the same one.  So a fold to NaN or inf (``0/0``,
+Every value the folder computes comes from ``matc.semantics`` (``table.constant_value``
+and the meanings it is built from): there is one table of what fragments compute,
+and the evaluator and the GLSL writer read the same one.  So a fold to NaN or inf (``0/0``,
 ``inf - inf``, a ramp looked up at NaN) is exactly the value the runtime would
 produce, and the folder keeps it rather than refusing or "fixing" it.
 
@@ -36,8 +36,10 @@ import math
 from dataclasses import dataclass
 
 from matc.ir.fragments import Blender, BlendType, Clamp, Color, Fragment, Material, Matrix, Output
-from matc.semantics.rules import RULES, SCALAR, clamp as clamp_value, constant_value, matrix_rows
-from matc.passes.cycles import link_fields, relink, topological_order
+from matc.semantics.arithmetic import clamp as clamp_value, matrix_rows
+from matc.semantics.table import MEANINGS, constant_value, read_fields
+from matc.semantics.xp import SCALAR
+from matc.passes.cycles import relink, topological_order
 
 _ONE = (1.0, 1.0, 1.0)
 _IDENTITY_ROWS = (((0, 1.0),), ((1, 1.0),), ((2, 1.0),))
@@ -65,15 +67,6 @@ def _is_pos_zero(x: float) -> bool:
 
 def _is_neg_zero(x: float) -> bool:
     return x == 0.0 and math.copysign(1.0, x) < 0
-
-
-def _read_inputs(frag) -> tuple[str, ...]:
-    """The link fields whose value the fragment's result depends on."""
-    if isinstance(frag, Blender) and frag.type != BlendType.FADE:
-        return ("data_a", "data_b")
-    if isinstance(frag, Matrix) and not any(matrix_rows(frag)):
-        return ()
-    return link_fields(frag)
 
 
 def _identity_target(frag, const):
@@ -145,9 +138,8 @@ def _fold(material: Material) -> tuple[Material, FoldStats, dict[int, tuple]]:
             const[fid] = frag.rgb
             new[fid] = frag
             continue
-        rule = RULES[frag.TYPE]
-        if not rule.surface_dependent and rule.constant is not None:
-            reads = [getattr(frag, n) for n in _read_inputs(frag)]
+        if MEANINGS[frag.TYPE].constant:
+            reads = [getattr(frag, n) for n in read_fields(frag)]
             if all(r is None or r in const for r in reads):
                 value = constant_value(frag, const)
                 frag = Color(*value, span=frag.span, name=frag.name)

@@ -29,9 +29,9 @@ arrays or 3-tuples of such scalars:
 (an alternative only its chosen path; a non-fade blender not its control) and
 frees each intermediate array once its last reader is done.  ``dtype``
 float64 is the reference path: it gives, bit for bit, what the constant
-folder computes for constant subgraphs, because the arithmetic fragments
-(blender, clamp, matrix, ramp) run the very functions of ``matc.semantics.rules``
-with a numpy ``xp``.  float32 is the fast path and keeps every per-point
+folder computes for constant subgraphs, because every fragment type runs
+its one meaning in ``matc.semantics`` (the folder's too), here with a numpy
+``xp`` that also holds the scene.  float32 is the fast path and keeps every per-point
 operation in float32, noise included (it wraps its lattice exactly with fmod
 instead of widening to float64), so a float32 GLSL shader can match it.  The
 float64 computations are per graph or per context, not per point: every
@@ -59,68 +59,15 @@ from typing import Mapping, Optional
 
 import numpy as np
 
-from matc.semantics import noise as noise_mod
 from matc.runtime.context import BakeContext, eye_frame, normalize
 from matc.diagnostics import Diagnostic, MatcError, diag
 from matc.display import display
 from matc.limits import MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, MAX_ROW_SAMPLES, MAX_SAMPLES
-from matc.ir.fragments import (Alternative, Animation, Blender, BlendType, Color, Fragment, Geometry, Light,
-                 LightType, Material, Matrix, Noise, Reflection, Texture, Transparency,
-                 View, Volume, ref_fields)
+from matc.ir.fragments import Fragment, FragmentType, Geometry, Light, Material, Reflection, Texture, Transparency
 from matc.passes.fold import known_constants
-from matc.semantics.rules import RULES, matrix_rows
-
-# --------------------------------------------------------------------------- the numpy xp
-
-
-class NumpyMath:
-    """``semantics``' xp namespace over numpy arrays of one dtype."""
-
-    def __init__(self, dtype):
-        self.dtype = np.dtype(dtype)
-
-    @staticmethod
-    def div(a, b):
-        return np.divide(a, b)
-
-    @staticmethod
-    def minimum(a, b):
-        r = np.minimum(a, b)
-        # IEEE 754-2019 minimum: of two equal values (only +-0 differ) the negative one.
-        return np.where((a == b) & np.signbit(a), a, np.where(a == b, b, r))
-
-    @staticmethod
-    def maximum(a, b):
-        r = np.maximum(a, b)
-        return np.where((a == b) & np.signbit(a), b, np.where(a == b, a, r))
-
-    @staticmethod
-    def where(cond, a, b):
-        return np.where(cond, a, b)
-
-    @staticmethod
-    def isnan(a):
-        return np.isnan(a)
-
-    @staticmethod
-    def mul(a, b):
-        return a * b
-
-    def segment(self, v, positions):
-        pos = np.asarray(positions, dtype=self.dtype)
-        v = np.asarray(v)
-        if pos.size >= 2 and bool(np.all(pos[1:] >= pos[:-1])):
-            # non-decreasing (no NaN): the last i with pos[i] <= v is the one segment holding v
-            i = np.searchsorted(pos, v, side="right") - 1
-            return np.where(i >= len(pos) - 1, -1, i)
-        i = np.full(v.shape, -1, dtype=np.int64)
-        for k in range(len(pos) - 2, -1, -1):   # descending, so the first segment wins
-            i = np.where((pos[k] <= v) & (v < pos[k + 1]), k, i)
-        return i
-
-    def take(self, seq, i):
-        return np.asarray(seq, dtype=self.dtype)[i]
-
+from matc.runtime.noise import NoiseMath
+from matc.semantics.lighting import point_light
+from matc.semantics.table import read_fields, value
 
 # --------------------------------------------------------------------------- images
 
@@ -235,26 +182,11 @@ def output_root(material: Material, output: str = "color", side: str = "front") 
     return root
 
 
-def chosen_path(frag: Alternative, fid: int, context: BakeContext):
-    """The link an alternative follows: the context's choice, or the other
-    path when the chosen one is not linked."""
-    pick = context.choice(fid, frag.name)
-    first, second = (frag.alt_b, frag.alt_a) if pick == "b" else (frag.alt_a, frag.alt_b)
-    return first if first is not None else second
-
-
 def reads(frag: Fragment, fid: int, context: BakeContext) -> list[int]:
-    """The links whose values ``frag``'s value depends on, under ``context``."""
-    if isinstance(frag, Alternative):
-        r = chosen_path(frag, fid, context)
-        return [] if r is None else [r]
-    if isinstance(frag, Blender) and frag.type != BlendType.FADE:
-        names = ("data_a", "data_b")
-    elif isinstance(frag, Matrix) and not any(matrix_rows(frag)):
-        names = ()
-    else:
-        names = ref_fields(frag)
-    return [getattr(frag, n) for n in names if getattr(frag, n) is not None]
+    """The links whose values ``frag``'s value depends on, under ``context``
+    (matc.semantics.table.read_fields)."""
+    refs = (getattr(frag, n) for n in read_fields(frag, fid, context))
+    return [r for r in refs if r is not None]
 
 
 def needed(material: Material, root: int, context: BakeContext) -> list[int]:
@@ -371,16 +303,15 @@ def _vec(points: Mapping, key: str, default=None):
     return tuple(v)
 
 
-def _dot(a, b):
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+class _Evaluator(NoiseMath):
+    """matc.semantics' namespace over numpy arrays, with the scene: the surface
+    points and the context's layers, lights, environment and bitmaps."""
 
-
-class _Evaluator:
     def __init__(self, material: Material, points: Mapping, context: BakeContext, dtype):
+        super().__init__(dtype)
         self.m = material
         self.ctx = context
-        self.dt = np.dtype(dtype)
-        self.xp = NumpyMath(self.dt)
+        self.dt = self.dtype
         self.points = points
         self._cache: dict = {}
 
@@ -433,24 +364,24 @@ class _Evaluator:
             return self.pvec("position")["xyz".index(src)]
         return self.pvec(src)[channel]
 
-    def lights(self):
-        """Per light: (colour triple, direction L as a 3-tuple, attenuation)."""
-        out = []
+    def surface(self, name: str):
+        return self.pvec(name)
+
+    def sum_lights(self, lit):
+        """The sum, from zero, of ``lit(colour, L, attenuation)`` over the lights."""
+        zero = self.c(0.0)
+        total = (zero, zero, zero)
         for light in self.ctx.lights:
             col = self.cvec(light.color)
             if light.kind == "directional":
-                out.append((col, self.cvec(normalize(light.vector, "light direction")), self.c(1.0)))
-                continue
-            pos = self.pvec("position")
-            d = tuple(self.c(light.vector[i]) - pos[i] for i in range(3))
-            d2 = _dot(d, d)
-            inv = self.c(1.0) / np.sqrt(d2)
-            L = tuple(np.where(d2 > 0, di * inv, self.c(0.0)) for di in d)
-            att = np.where(d2 > 0, self.c(1.0) / d2, self.c(0.0))
-            out.append((col, L, att))
-        return out
+                L, att = self.cvec(normalize(light.vector, "light direction")), self.c(1.0)
+            else:
+                L, att = point_light(self, self.cvec(light.vector), self.pvec("position"))
+            term = lit(col, L, att)
+            total = tuple(total[i] + term[i] for i in range(3))
+        return total
 
-    def env(self, d):
+    def environment(self, d):
         """The environment seen along direction ``d`` (unit 3-tuple)."""
         e = self.ctx.environment
         if e.kind == "uniform":
@@ -483,10 +414,6 @@ class _Evaluator:
         px = img.pixels.astype(np.float64)
         mean = [(px[..., min(c, px.shape[2] - 1)] * w).sum() / (w.sum() * img.width) for c in range(3)]
         return self.cvec(mean)
-
-    def falloff(self, frag):
-        f = frag.normal_falloff
-        return self.c(min(max(f, 0.0), 1.0) if f == f else 0.0)
 
     def sample(self, img: Image, chans, u, v, filtered: bool, clamp_v: bool = False):
         """Bitmap look-up at (u, v): u rightwards, v upwards, repeat wrap (v
@@ -537,92 +464,7 @@ class _Evaluator:
         nan = self.c(np.nan)
         return tuple(np.where(ok, o, nan) for o in out)
 
-    # -- fragments ----------------------------------------------------------
-    def fragment(self, fid: int, frag: Fragment, vals: dict):
-        t = type(frag)
-        if isinstance(frag, Color):
-            return self.cvec(frag.rgb)
-        rule = RULES[frag.TYPE]
-        if not rule.surface_dependent and rule.constant is not None:
-            # the folder's own functions, with numpy arrays: one definition
-            out = rule.constant(self.xp, frag, vals)
-            return tuple(self.arr(c) if isinstance(c, float) else c for c in out)
-        return getattr(self, "_" + t.__name__.lower())(fid, frag, vals)
-
-    def _light(self, fid, frag: Light, vals):
-        zero, quarter = self.c(0.0), self.c(0.25)
-        f = self.falloff(frag)
-        n = self.pvec("normal")
-        kind = frag.type
-        direct = kind in (LightType.DIRECT, LightType.DIRECT_AND_AMBIENT,
-                          LightType.BACK_DIRECT, LightType.BACK_DIRECT_AND_AMBIENT)
-        ambient = kind in (LightType.AMBIENT, LightType.DIRECT_AND_AMBIENT,
-                           LightType.BACK_AMBIENT, LightType.BACK_DIRECT_AND_AMBIENT)
-        back = kind in (LightType.BACK_DIRECT, LightType.BACK_AMBIENT, LightType.BACK_DIRECT_AND_AMBIENT)
-        if back:
-            n = tuple(-c for c in n)
-        total = [zero, zero, zero]
-        if direct:
-            for col, L, att in self.lights():
-                cosine = _dot(n, L)
-                # (1-f) flat normal + f hemisphere of random normals, whose mean of
-                # max(0, n.L) is (1 + N.L) / 4
-                d = (self.c(1.0) - f) * np.maximum(cosine, zero) + f * (self.c(1.0) + cosine) * quarter
-                w = d * att
-                total = [total[i] + col[i] * w for i in range(3)]
-        if ambient:
-            amb = self.irradiance(n, f)
-            total = [total[i] + amb[i] for i in range(3)]
-        return tuple(total)
-
-    def _reflection(self, fid, frag: Reflection, vals):
-        n, e = self.pvec("normal"), self.pvec("eye")
-        f = self.falloff(frag)
-        two = self.c(2.0)
-        ne = _dot(n, e)
-        r = tuple(two * ne * n[i] - e[i] for i in range(3))
-        return self._rough(self.env(r), self.irradiance(n, f), f)
-
-    def _rough(self, sharp, diffuse, f):
-        one = self.c(1.0)
-        if f == 0:
-            return sharp
-        return tuple((one - f) * sharp[i] + f * diffuse[i] for i in range(3))
-
-    def _transparency(self, fid, frag: Transparency, vals):
-        n, e = self.pvec("normal"), self.pvec("eye")
-        f = self.falloff(frag)
-        one = self.c(1.0)
-        ior = frag.refraction_index
-        eta = self.c(1.0 / ior if (ior == ior and 0.0 < ior < math.inf) else 1.0)
-        cosi = _dot(n, e)
-        k = one - eta * eta * (one - cosi * cosi)
-        root = np.sqrt(np.maximum(k, self.c(0.0)))
-        t = tuple(-eta * e[i] + (eta * cosi - root) * n[i] for i in range(3))
-        refl = tuple(self.c(2.0) * cosi * n[i] - e[i] for i in range(3))
-        d = tuple(np.where(k < 0, refl[i], t[i]) for i in range(3))   # total internal reflection
-        back = tuple(-c for c in n)
-        return self._rough(self.env(d), self.irradiance(back, f), f)
-
-    def _volume(self, fid, frag: Volume, vals):
-        zero, one = self.c(0.0), self.c(1.0)
-        n = self.pvec("normal")
-        wrap = [self.c(c if c == c and c > 0 else 0.0) for c in (frag.col_r, frag.col_g, frag.col_b)]
-        total = [zero, zero, zero]
-        for col, L, att in self.lights():
-            cosine = _dot(n, L)
-            for i in range(3):
-                w = np.maximum((cosine + wrap[i]) / (one + wrap[i]), zero)
-                total[i] = total[i] + col[i] * w * att
-        return tuple(total)
-
-    def _view(self, fid, frag: View, vals):
-        return self.pvec("view")
-
-    def _geometry(self, fid, frag: Geometry, vals):
-        return tuple(self.layer(name, i) for i, name in enumerate((frag.layer_r, frag.layer_g, frag.layer_b)))
-
-    def _texture(self, fid, frag: Texture, vals):
+    def texture(self, frag: Texture, u, v):
         if frag.bitmap not in self.ctx.bitmaps:
             raise MatcError([diag("E700", f"the material reads bitmap node {frag.bitmap}, which the bake "
                                           f"context lacks; bind an image with --bitmap {frag.bitmap}=FILE",
@@ -638,26 +480,17 @@ class _Evaluator:
                 raise MatcError([diag("E700", f"bitmap node {frag.bitmap} ({img.path}) has no layer '{layer}'",
                                       frag.span)])
             chans.append(c)
-        m = vals.get(frag.mapping, self.cvec((0.0, 0.0, 0.0))) if frag.mapping is not None \
-            else self.cvec((0.0, 0.0, 0.0))
-        return self.sample(img, chans, m[0], m[1], bool(frag.filtered))
+        return self.sample(img, chans, u, v, bool(frag.filtered))
 
-    def _noise(self, fid, frag: Noise, vals):
-        m = vals.get(frag.mapping) if frag.mapping is not None else None
-        if m is None:
-            m = self.cvec((0.0, 0.0, 0.0))
-        n = noise_mod.noise_value(int(frag.type), m[0], m[1], m[2], self.dt)
-        return (n, n, n)
+    def animation(self, label: str):
+        return self.cvec(self.ctx.animation(label))
 
-    def _animation(self, fid, frag: Animation, vals):
-        return self.cvec(self.ctx.animation(frag.label))
-
-    def _alternative(self, fid, frag: Alternative, vals):
-        r = chosen_path(frag, fid, self.ctx)
-        return vals[r] if r is not None else self.cvec((0.0, 0.0, 0.0))
-
-    def _output(self, fid, frag, vals):  # pragma: no cover - outputs are never linked to
-        raise MatcError([diag("E211", "a link to an output fragment", frag.span)])
+    def fragment(self, fid: int, frag: Fragment, vals: dict):
+        """``frag``'s value: matc.semantics.table's, in this namespace."""
+        if frag.TYPE == FragmentType.OUTPUT:  # pragma: no cover - outputs are never linked to
+            raise MatcError([diag("E211", "a link to an output fragment", frag.span)])
+        out = value(self, frag, vals.__getitem__, fid, self.ctx)
+        return tuple(self.arr(c) if isinstance(c, float) else c for c in out)
 
 
 def evaluate(material: Material, output: str = "color", side: str = "front", *, points: Mapping,

@@ -1,0 +1,280 @@
+"""Perlin (gradient) noise and point (cell) noise over numpy arrays.
+
+Both are functions of a 3-D point, periodic with period PERIOD on every axis,
+and written with plain numpy arithmetic in the dtype of their input, so the
+float32 path is exactly what a float32 GLSL shader computes from the same
+constants (matc.semantics.noise_tables, which the GLSL writer imports too).
+
+Soundness at huge coordinates: each coordinate is first wrapped into
+(-PERIOD, PERIOD) with ``fmod``, which is exact in every precision (the
+remainder of two floats is always representable), so the lattice index
+``floor(x) & 255`` comes from a small integer and ``x - floor(x)`` is a true
+fraction even at 1e7, 1e30 or the largest float.  A naive ``int(floor(x))`` overflows there, and float32
+``x - floor(x)`` is 0 above 2**24.  No float64 is used in the float32 path.
+
+Results:
+
+* ``perlin(x, y, z)``: Ken Perlin's improved noise (2002): his permutation,
+  his 16 gradients (12 cube edges, 4 repeated), quintic fade 6t^5-15t^4+10t^3,
+  trilinear blend of the 8 corner dot products; then clamped to [-1, 1]
+  (unclamped, gradient noise comes close to or slightly past +-1, so the clamp is what
+  *guarantees* the documented range).  0 at every lattice point.
+* ``point(x, y, z)``: one feature point per unit cell, jittered inside it by
+  three permutation look-ups; the result is the value (in [0, 1]) of the
+  nearest feature point among the 27 cells around the point's own cell
+  (ties: the first in z, y, x order from -1 to +1).
+* ``noise_value(kind, x, y, z)``: the four fragment types, mapped to their
+  ranges by matc.semantics.noise.
+* NaN or an infinity in any coordinate gives NaN: there is no lattice cell
+  there.  Every finite input gives a value in the type's range.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from matc.runtime.numpy_xp import NumpyMath
+from matc.semantics.noise import in_range
+
+from matc.semantics.noise_tables import (GRADIENTS, PERIOD, PERM, POINT_JITTER_SALT,  # noqa: F401
+                                     POINT_JITTER_SCALE, POINT_VALUE_SALT, POINT_VALUE_SCALE)
+
+_PERM = np.array(PERM, dtype=np.intp)
+_PERM2 = np.concatenate([_PERM, _PERM])       # P2[n] == PERM[n & 255]: saves the masks
+_GRAD_TABLES: dict = {}
+
+
+def _grad_tables(dtype):
+    """Per hash value 0..255, the x, y, z of GRADIENTS[h & 15], in ``dtype``."""
+    got = _GRAD_TABLES.get(dtype)
+    if got is None:
+        g = np.array([GRADIENTS[h & 15] for h in range(PERIOD)], dtype=dtype)
+        got = _GRAD_TABLES[dtype] = (g[:, 0].copy(), g[:, 1].copy(), g[:, 2].copy())
+    return got
+
+
+def wrap(x: np.ndarray) -> np.ndarray:
+    """``fmod(x, PERIOD)``, in (-PERIOD, PERIOD): exact in every precision, and
+    never larger in magnitude than ``x``, so no precision is lost near 0 (adding
+    PERIOD to negative values would cost float32 seven bits there)."""
+    return np.fmod(x, x.dtype.type(PERIOD))
+
+
+_POINT_TABLES: dict = {}
+
+
+def _point_tables(dtype):
+    """Per cell hash h: the jitter x, y, z and the value, in ``dtype``."""
+    got = _POINT_TABLES.get(dtype)
+    if got is None:
+        h = np.arange(PERIOD)
+        jit = tuple(_PERM[(h + s) & 255].astype(dtype) * dtype.type(POINT_JITTER_SCALE)
+                    for s in POINT_JITTER_SALT)
+        val = _PERM[(h + POINT_VALUE_SALT) & 255].astype(dtype) * dtype.type(POINT_VALUE_SCALE)
+        got = _POINT_TABLES[dtype] = (*jit, val)
+    return got
+
+
+def hash3(i, j, k):
+    """Perlin's lattice hash of integer cells (arrays of ints in 0..255, any shape)."""
+    return _PERM[(_PERM[(_PERM[i & 255] + j) & 255] + k) & 255]
+
+
+def _lattice(c):
+    """(cell index in 0..255, fraction in [0, 1)) of wrapped coordinates."""
+    f = np.floor(c)
+    return f.astype(np.intp) & (PERIOD - 1), c - f
+
+
+def _fade(t):
+    return t * t * t * (t * (t * 6 - 15) + 10)
+
+
+def _lerp(t, a, b):
+    return a + t * (b - a)
+
+
+def _prepare(x, y, z, dtype):
+    """Coordinates wrapped for the lattice, and where they are all finite (None:
+    everywhere).  A coordinate already inside (-PERIOD, PERIOD) is used as it is:
+    fmod would return it unchanged, so this is only a shortcut."""
+    x, y, z = (np.asarray(c, dtype=dtype) for c in (x, y, z))
+    x, y, z = np.broadcast_arrays(x, y, z)
+    return _wrapped((x, y, z), dtype)
+
+
+def _wrapped(coords, dtype):
+    zero = dtype.type(0)
+    out, finite = [], None
+    for c in coords:
+        if c.size == 0 or np.abs(c).max() < PERIOD:    # NaN fails the test: slow path
+            out.append(c)
+            continue
+        f = np.isfinite(c)
+        finite = f if finite is None else finite & f
+        out.append(wrap(np.where(f, c, zero)))
+    return out[0], out[1], out[2], finite
+
+
+def _finish(value, finite, dtype):
+    return value if finite is None else np.where(finite, value, dtype.type(np.nan))
+
+
+# Perlin noise, fast: the same operations on the same values in the same order
+# as the textbook form (see _perlin_reference in tests/test_engine_auto.py), so
+# bit for bit the same results, with fewer gathers and temporaries.  The hash
+# of corner (i+di, j+dj, k+dk) is P[P[P[i+di]+j+dj]+k+dk]; with P2 (the table
+# twice) and P2 shifted by one, no index needs a mask or an addition of 1.  A
+# constant z (noise over a plane: the bake's uv mapping) makes the last two
+# look-ups and the z term a function of the row hash alone: 512-entry tables,
+# built per call, replace two of the three gathers a corner would cost.
+_PERM2_NEXT = np.concatenate([_PERM2[1:], _PERM2[:1]])     # [n] == _PERM2[n + 1]
+
+
+def _fraction(c):
+    """_lattice, in place on its own floor where it can."""
+    f = np.floor(c)
+    if np.ndim(f) == 0:
+        return f.astype(np.intp) & (PERIOD - 1), c - f
+    i = f.astype(np.intp)
+    i &= PERIOD - 1
+    np.subtract(c, f, out=f)
+    return i, f
+
+
+def _fade_fast(t):
+    """_fade, t * t * t * (t * (t * 6 - 15) + 10), with two temporaries."""
+    dt = t.dtype.type
+    if np.ndim(t) == 0:
+        return _fade(t)
+    a = t * t
+    a *= t
+    b = t * dt(6)
+    b -= dt(15)
+    b *= t
+    b += dt(10)
+    a *= b
+    return a
+
+
+def _lerp_into(t, a, b):
+    """_lerp, a + t * (b - a), computed in b's storage."""
+    if np.ndim(b) == 0:
+        return _lerp(t, a, b)
+    np.subtract(b, a, out=b)
+    b *= t
+    b += a
+    return b
+
+
+def _plane_tables(zi, zf, dtype):
+    """For a constant z: per row hash n (P[xi] + yi, plus dj) and dk, the corner's
+    x and y gradients and its z term gz * (zf - dk), as 512-entry tables."""
+    gx, gy, gz = _grad_tables(dtype)
+    n = np.arange(2 * PERIOD - 1)
+    out = {}
+    for dj in (0, 1):
+        for dk in (0, 1):
+            h = _PERM2[_PERM2[n + dj] + zi + dk]
+            out[dj, dk] = (gx[h], gy[h], gz[h] * (zf - dtype.type(dk)))
+    return out
+
+
+def perlin(x, y, z, dtype=np.float64) -> np.ndarray:
+    """Improved Perlin noise in [-1, 1] (NaN where a coordinate is not finite)."""
+    dtype = np.dtype(dtype)
+    with np.errstate(all="ignore"):
+        x, y, z = (np.asarray(c, dtype=dtype) for c in (x, y, z))
+        shape = np.broadcast_shapes(x.shape, y.shape, z.shape)
+        x, y = np.broadcast_to(x, shape), np.broadcast_to(y, shape)
+        if z.ndim:
+            z = np.broadcast_to(z, shape)
+        x, y, z, finite = _wrapped((x, y, z), dtype)
+        (xi, xf), (yi, yf), (zi, zf) = _fraction(x), _fraction(y), _fraction(z)
+        u, v, w = _fade_fast(xf), _fade_fast(yf), _fade_fast(zf)
+        one = dtype.type(1)
+        P, P_next = _PERM2, _PERM2_NEXT
+        a = P[xi]
+        a += yi
+        b = P_next[xi]
+        b += yi
+        xs = (xf, xf - one)
+        ys = (yf, yf - one)
+        if np.ndim(zf) == 0:
+            tables, row = _plane_tables(int(zi), zf, dtype), (a, b)
+
+            def corner(di, dj, dk):
+                gx, gy, gz_term = tables[dj, dk]
+                r = row[di]
+                t = gx[r]
+                t *= xs[di]
+                s = gy[r]
+                s *= ys[dj]
+                t += s
+                t += gz_term[r]
+                return t
+        else:
+            grads = _grad_tables(dtype)
+            g_at = (tuple(g[P] for g in grads), tuple(g[P_next] for g in grads))   # [dk][axis][n]
+            rows = {(0, 0): P[a], (0, 1): P_next[a], (1, 0): P[b], (1, 1): P_next[b]}
+            for r in rows.values():
+                r += zi
+            zs = (zf, zf - one)
+
+            def corner(di, dj, dk):
+                r = rows[di, dj]
+                gx, gy, gz = g_at[dk]
+                t = gx[r]
+                t *= xs[di]
+                s = gy[r]
+                s *= ys[dj]
+                t += s
+                s = gz[r]
+                s *= zs[dk]
+                t += s
+                return t
+
+        x0 = _lerp_into(u, corner(0, 0, 0), corner(1, 0, 0))
+        x1 = _lerp_into(u, corner(0, 1, 0), corner(1, 1, 0))
+        x2 = _lerp_into(u, corner(0, 0, 1), corner(1, 0, 1))
+        x3 = _lerp_into(u, corner(0, 1, 1), corner(1, 1, 1))
+        n = _lerp_into(w, _lerp_into(v, x0, x1), _lerp_into(v, x2, x3))
+        n = np.clip(n, -one, one, out=n if n.ndim else None)
+        return _finish(n, finite, dtype)
+
+
+def point(x, y, z, dtype=np.float64) -> np.ndarray:
+    """Cell noise in [0, 1]: the value of the nearest jittered feature point."""
+    dtype = np.dtype(dtype)
+    with np.errstate(all="ignore"):
+        x, y, z, finite = _prepare(x, y, z, dtype)
+        (xi, xf), (yi, yf), (zi, zf) = _lattice(x), _lattice(y), _lattice(z)
+        jx, jy, jz, cellv = _point_tables(dtype)
+        best = np.full(x.shape, np.inf, dtype=dtype)
+        value = np.zeros(x.shape, dtype=dtype)
+        for dk in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                for di in (-1, 0, 1):
+                    h = hash3(xi + di, yi + dj, zi + dk)
+                    dx = (dtype.type(di) + jx[h]) - xf
+                    dy = (dtype.type(dj) + jy[h]) - yf
+                    dz = (dtype.type(dk) + jz[h]) - zf
+                    d = dx * dx + dy * dy + dz * dz
+                    closer = d < best
+                    best = np.where(closer, d, best)
+                    value = np.where(closer, cellv[h], value)
+        return _finish(np.clip(value, dtype.type(0), dtype.type(1)), finite, dtype)
+
+
+def noise_value(kind: int, x, y, z, dtype=np.float64) -> np.ndarray:
+    """The noise fragment's value (one channel; the fragment emits it as grey)
+    for a NoiseType ``kind`` (matc.semantics.noise): 0 Perlin [0,1], 1 Perlin
+    [-1,1], 2 point [0,1], 3 point [-1,1]."""
+    with np.errstate(all="ignore"):
+        return in_range(NoiseMath(dtype), kind, x, y, z)
+
+
+class NoiseMath(NumpyMath):
+    """The numpy namespace with the lattice walks of this module."""
+
+    def noise(self, base: str, x, y, z):
+        return (perlin if base == "perlin" else point)(x, y, z, self.dtype)

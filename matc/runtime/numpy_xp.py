@@ -1,0 +1,60 @@
+"""The semantics' ``xp`` namespace over numpy arrays of one dtype (the
+arithmetic; matc.runtime.evaluate adds the scene)."""
+from __future__ import annotations
+
+import numpy as np
+
+
+class NumpyMath:
+    """matc.semantics.xp's operations on numpy arrays of ``dtype``."""
+
+    def __init__(self, dtype):
+        self.dtype = np.dtype(dtype)
+
+    def const(self, x):
+        return self.dtype.type(x)
+
+    @staticmethod
+    def div(a, b):
+        return np.divide(a, b)
+
+    @staticmethod
+    def minimum(a, b):
+        r = np.minimum(a, b)
+        # IEEE 754-2019 minimum: of two equal values (only +-0 differ) the negative one.
+        return np.where((a == b) & np.signbit(a), a, np.where(a == b, b, r))
+
+    @staticmethod
+    def maximum(a, b):
+        r = np.maximum(a, b)
+        return np.where((a == b) & np.signbit(a), b, np.where(a == b, a, r))
+
+    def relu(self, a):
+        return np.maximum(a, self.dtype.type(0.0))
+
+    @staticmethod
+    def sqrt(a):
+        return np.sqrt(a)
+
+    @staticmethod
+    def where(cond, a, b):
+        return np.where(cond, a, b)
+
+    @staticmethod
+    def isnan(a):
+        return np.isnan(a)
+
+    def segment(self, v, positions):
+        pos = np.asarray(positions, dtype=self.dtype)
+        v = np.asarray(v)
+        if pos.size >= 2 and bool(np.all(pos[1:] >= pos[:-1])):
+            # non-decreasing (no NaN): the last i with pos[i] <= v is the one segment holding v
+            i = np.searchsorted(pos, v, side="right") - 1
+            return np.where(i >= len(pos) - 1, -1, i)
+        i = np.full(v.shape, -1, dtype=np.int64)
+        for k in range(len(pos) - 2, -1, -1):   # descending, so the first segment wins
+            i = np.where((pos[k] <= v) & (v < pos[k + 1]), k, i)
+        return i
+
+    def take(self, seq, i):
+        return np.asarray(seq, dtype=self.dtype)[i]
