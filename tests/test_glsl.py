@@ -152,7 +152,7 @@ def test_plain_gray_is_one_literal():
     src = emit_glsl(GRAY).source
     assert "vec3 matc_m_color_front(MatcSurface s)\n{\n    return vec3(0.5);\n}\n" in src
     assert "matc_m_color_back" not in src            # the back is unlinked: invisible
-    for helper in ("matc_fade", "matc_minimum", "matc_perm", "matc_wrap"):
+    for helper in ("matc_divide", "matc_minimum", "matc_perm", "matc_wrap"):
         assert helper not in src                     # only what the output needs
 
 
@@ -160,7 +160,8 @@ def test_helpers_once_for_many_materials():
     p = _everything()
     two = Program(p.materials + (Material("second", p.materials[0].fragments),))
     src = emit_glsl(two).source
-    assert src.count("vec3 matc_fade(") == 1
+    assert src.count("float matc_divide(") == 1
+    assert src.count("float matc_noise_point(vec3 p)") == 1
     assert src.count("const int matc_perm[256]") == 1
     assert "matc_second_color_front" in src and "matc_all_of_it_color_front" in src
 
@@ -181,7 +182,10 @@ def test_constants_are_exact_literals_and_no_dead_code():
                  Color(7, 7, 7), Blender(BlendType.ADD, 1, 4, None),       # 4, 5: dead
                  Output("color", 3, None))
     src = emit_glsl(p).source
-    assert "vec3(0.1, uintBitsToFloat(0x80000000u), uintBitsToFloat(0x7fc00000u))" in src
+    # the constant's channels are exact literals where they are used
+    for channel in ("s.view.x + 0.1;", "s.view.y + uintBitsToFloat(0x80000000u);",
+                    "s.view.z + uintBitsToFloat(0x7fc00000u);"):
+        assert channel in src
     assert "7.0" not in src
     body = src.split("matc_m_color_front(MatcSurface s)")[1]
     assert body.count("MATC_PRECISE vec3") == 1
@@ -191,14 +195,15 @@ def test_matrix_skips_zero_coefficients_and_ones():
     p = _program(View(), Matrix((0, 1, 0, 0, 2.5, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 1), 1),
                  Output("color", 2, None))
     src = emit_glsl(p).source
-    assert "vec3(s.view.y, s.view.x * 2.5 + s.view.z, 0.0)" in src
+    assert ("s1 = s.view.x * 2.5;\n    MATC_PRECISE float s2 = s1 + s.view.z;\n"
+            "    MATC_PRECISE vec3 t3 = vec3(s.view.y, s2, 0.0);") in src
 
 
 def test_fade_reads_control_other_blends_do_not():
     p = _program(View(), Noise(NoiseType.POINT_ZERO_TO_ONE, 1),
                  Blender(BlendType.ADD, 1, 1, 2), Output("color", 3, None))
     src = emit_glsl(p).source
-    assert "matc_point" not in src and "s.view + s.view" in src
+    assert "matc_point" not in src and "s.view.x + s.view.x" in src
 
 
 def test_deep_graph_does_not_recurse():
@@ -338,15 +343,14 @@ def test_compile_path_does_not_import_numpy():
     assert r.returncode == 0, r.stderr
 
 
-def test_noise_constants_are_read_from_noise_module():
-    import matc.semantics.noise as noise
-    from matc.backends.glsl import _noise_constants
-    k = _noise_constants()
-    for name in ("PERIOD", "PERM", "GRADIENTS", "POINT_JITTER_SALT", "POINT_VALUE_SALT",
-                 "POINT_JITTER_SCALE", "POINT_VALUE_SCALE"):
-        assert k[name] == getattr(noise, name), name
+def test_noise_tables_come_from_the_numpy_free_module():
+    from matc.semantics import noise_tables
     src = emit_glsl(_everything()).source
-    assert ", ".join(str(v) for v in noise.PERM[:16]) in src
+    assert ", ".join(str(v) for v in noise_tables.PERM[:16]) in src
+    grads = [c for g in noise_tables.GRADIENTS for c in g]
+    assert ", ".join(str(v) for v in grads[:16]) in src
+    salts = (*noise_tables.POINT_JITTER_SALT, noise_tables.POINT_VALUE_SALT)
+    assert f"const int matc_point_salt[4] = int[4]({', '.join(map(str, salts))});" in src
 
 
 def test_interface_follows_its_schema():

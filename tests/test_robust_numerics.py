@@ -104,7 +104,8 @@ def test_glsl_of_o0_writes_the_folded_constant(name):
     m = Material("m", _issue_case(name))
     src = emit_glsl(Program((m,))).source
     # one literal, the folder's value rounded once; no arithmetic on constants
-    assert "matc_divide(vec3(" not in src and src.count("MATC_PRECISE vec3 t") == 2
+    # (the layer is read as it is; the sum is the one local)
+    assert "matc_divide(" not in src and src.count("MATC_PRECISE vec3 t") == 1
 
 
 @pytest.mark.parametrize("name", ["overflow", "rounding", "under"])

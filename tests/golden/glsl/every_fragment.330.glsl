@@ -28,19 +28,38 @@ uniform vec3 matc_env_zenith = vec3(0.6, 0.7, 0.9);
 uniform vec3 matc_env_ground = vec3(0.2, 0.18, 0.15);
 uniform vec3 matc_env_irradiance = vec3(0.0, 0.0, 0.0);
 
-// Blender FADE: A*c + B*(1 - c), but exactly A where c == 1 and exactly B where
-// c == 0, so that an inf or NaN on the input faded out does not leak (inf * 0).
-vec3 matc_fade(vec3 a, vec3 b, vec3 c)
-{
-    MATC_PRECISE vec3 m = a * c + b * (1.0 - c);
-    return mix(mix(m, b, equal(c, vec3(0.0))), a, equal(c, vec3(1.0)));
-}
+// Noise tables: matc.semantics.noise_tables (Perlin's improved-noise permutation and gradients).
+const int matc_perm[256] = int[256](
+    151, 160, 137, 91, 90, 15, 131, 13, 201, 95, 96, 53, 194, 233, 7, 225,
+    140, 36, 103, 30, 69, 142, 8, 99, 37, 240, 21, 10, 23, 190, 6, 148,
+    247, 120, 234, 75, 0, 26, 197, 62, 94, 252, 219, 203, 117, 35, 11, 32,
+    57, 177, 33, 88, 237, 149, 56, 87, 174, 20, 125, 136, 171, 168, 68, 175,
+    74, 165, 71, 134, 139, 48, 27, 166, 77, 146, 158, 231, 83, 111, 229, 122,
+    60, 211, 133, 230, 220, 105, 92, 41, 55, 46, 245, 40, 244, 102, 143, 54,
+    65, 25, 63, 161, 1, 216, 80, 73, 209, 76, 132, 187, 208, 89, 18, 169,
+    200, 196, 135, 130, 116, 188, 159, 86, 164, 100, 109, 198, 173, 186, 3, 64,
+    52, 217, 226, 250, 124, 123, 5, 202, 38, 147, 118, 126, 255, 82, 85, 212,
+    207, 206, 59, 227, 47, 16, 58, 17, 182, 189, 28, 42, 223, 183, 170, 213,
+    119, 248, 152, 2, 44, 154, 163, 70, 221, 153, 101, 155, 167, 43, 172, 9,
+    129, 22, 39, 253, 19, 98, 108, 110, 79, 113, 224, 232, 178, 185, 112, 104,
+    218, 246, 97, 228, 251, 34, 242, 193, 238, 210, 144, 12, 191, 179, 162, 241,
+    81, 51, 145, 235, 249, 14, 239, 107, 49, 192, 214, 31, 181, 199, 106, 157,
+    184, 84, 204, 176, 115, 121, 50, 45, 127, 4, 150, 254, 138, 236, 205, 93,
+    222, 114, 67, 29, 24, 72, 243, 141, 128, 195, 78, 66, 215, 61, 156, 180);
+const int matc_grad[48] = int[48](
+    1, 1, 0, -1, 1, 0, 1, -1, 0, -1, -1, 0, 1, 0, 1, -1,
+    0, 1, 1, 0, -1, -1, 0, -1, 0, 1, 1, 0, -1, 1, 0, 1,
+    -1, 0, -1, -1, 1, 1, 0, 0, -1, 1, -1, 1, 0, 0, -1, -1);
+const float matc_period = 256.0;
+const int matc_point_salt[4] = int[4](1, 2, 3, 4);
+const float matc_point_jitter_scale = 0.00390625;
+const float matc_point_value_scale = 0.003921569;
 
-// Blender DIVIDE: IEEE 754 division.  Compilers fold a division by a constant
+// xp.div: IEEE 754 division.  Compilers fold a division by a constant
 // 0.0, or of one, to 0.0 (Mesa does, in precise code too); here x / 0 is a
 // signed infinity, 0 / x a signed zero, 0 / 0 and inf / inf NaN, and NaN
 // propagates.  Only finite, non-zero operands reach the driver's division.
-float matc_divide1(float a, float b)
+float matc_divide(float a, float b)
 {
     uint sign = (floatBitsToUint(a) ^ floatBitsToUint(b)) & 0x80000000u;
     if (isnan(a) || isnan(b) || (a == 0.0 && b == 0.0) || (isinf(a) && isinf(b)))
@@ -52,14 +71,10 @@ float matc_divide1(float a, float b)
     MATC_PRECISE float q = a / b;
     return q;
 }
-vec3 matc_divide(vec3 a, vec3 b)
-{
-    return vec3(matc_divide1(a.x, b.x), matc_divide1(a.y, b.y), matc_divide1(a.z, b.z));
-}
 
-// Clamp min: IEEE 754-2019 minimum.  GLSL's min() leaves NaN and the sign of
+// xp.minimum: IEEE 754-2019 minimum.  GLSL's min() leaves NaN and the sign of
 // zero to the driver; here NaN in gives NaN out and -0.0 is below +0.0.
-float matc_minimum1(float a, float b)
+float matc_minimum(float a, float b)
 {
     if (isnan(a) || isnan(b))
         return a + b;
@@ -67,13 +82,9 @@ float matc_minimum1(float a, float b)
         return floatBitsToInt(a) < 0 ? a : b;
     return a < b ? a : b;
 }
-vec3 matc_minimum(vec3 a, vec3 b)
-{
-    return vec3(matc_minimum1(a.x, b.x), matc_minimum1(a.y, b.y), matc_minimum1(a.z, b.z));
-}
 
-// Clamp max: IEEE 754-2019 maximum (NaN propagates, +0.0 is above -0.0).
-float matc_maximum1(float a, float b)
+// xp.maximum: IEEE 754-2019 maximum (NaN propagates, +0.0 is above -0.0).
+float matc_maximum(float a, float b)
 {
     if (isnan(a) || isnan(b))
         return a + b;
@@ -81,57 +92,11 @@ float matc_maximum1(float a, float b)
         return floatBitsToInt(a) < 0 ? b : a;
     return a > b ? a : b;
 }
-vec3 matc_maximum(vec3 a, vec3 b)
-{
-    return vec3(matc_maximum1(a.x, b.x), matc_maximum1(a.y, b.y), matc_maximum1(a.z, b.z));
-}
 
-// np.maximum(x, 0): NaN propagates (GLSL's max() need not), +-0 gives +0.
+// xp.relu, numpy's maximum(x, 0): NaN propagates (GLSL's max() need not), +-0 gives +0.
 float matc_relu(float x)
 {
     return isnan(x) ? x : (x > 0.0 ? x : 0.0);
-}
-
-// a.b summed left to right (dot() may be fused or reordered).
-float matc_dot(vec3 a, vec3 b)
-{
-    MATC_PRECISE float r = a.x * b.x + a.y * b.y + a.z * b.z;
-    return r;
-}
-
-// Light i seen from p: the unit direction towards it and its attenuation.
-void matc_light_at(int i, vec3 p, out vec3 L, out float att)
-{
-    vec4 lv = matc_light_vector[i];
-    if (lv.w == 0.0) {
-        L = lv.xyz;
-        att = 1.0;
-        return;
-    }
-    MATC_PRECISE vec3 d = lv.xyz - p;
-    MATC_PRECISE float d2 = matc_dot(d, d);
-    MATC_PRECISE float inv = 1.0 / sqrt(d2);
-    MATC_PRECISE vec3 dl = d * inv;
-    MATC_PRECISE float a = 1.0 / d2;
-    L = d2 > 0.0 ? dl : vec3(0.0);
-    att = d2 > 0.0 ? a : 0.0;
-}
-
-// Direct light at normal n with normal falloff f: (1 - f) of a flat surface,
-// max(0, n.L), and f of random normals over the hemisphere, (1 + n.L) / 4.
-vec3 matc_direct(vec3 p, vec3 n, float f)
-{
-    MATC_PRECISE vec3 total = vec3(0.0);
-    for (int i = 0; i < matc_light_count && i < 8; i++) {
-        vec3 L;
-        float att;
-        matc_light_at(i, p, L, att);
-        MATC_PRECISE float c = matc_dot(n, L);
-        MATC_PRECISE float d = (1.0 - f) * matc_relu(c) + f * (1.0 + c) * 0.25;
-        MATC_PRECISE float w = d * att;
-        total = total + matc_light_color[i] * w;
-    }
-    return total;
 }
 
 // Bitmap look-up at (u, v), as evaluate's sample: u rightwards, v upwards,
@@ -183,7 +148,6 @@ vec4 matc_sample4(sampler2D img, float u, float v, bool filtered, bool clamp_v)
     return r;
 }
 
-
 // A texture fragment: components of the RGBA bitmap per channel (-1: none, 0).
 vec3 matc_sample(sampler2D img, float u, float v, bool filtered, ivec3 comps)
 {
@@ -209,36 +173,12 @@ vec3 matc_irradiance(vec3 n, float f)
     return matc_env_irradiance;
 }
 
-
-// Noise tables: matc/semantics/noise.py (Perlin's improved-noise permutation and gradients).
-const int matc_perm[256] = int[256](
-    151, 160, 137, 91, 90, 15, 131, 13, 201, 95, 96, 53, 194, 233, 7, 225,
-    140, 36, 103, 30, 69, 142, 8, 99, 37, 240, 21, 10, 23, 190, 6, 148,
-    247, 120, 234, 75, 0, 26, 197, 62, 94, 252, 219, 203, 117, 35, 11, 32,
-    57, 177, 33, 88, 237, 149, 56, 87, 174, 20, 125, 136, 171, 168, 68, 175,
-    74, 165, 71, 134, 139, 48, 27, 166, 77, 146, 158, 231, 83, 111, 229, 122,
-    60, 211, 133, 230, 220, 105, 92, 41, 55, 46, 245, 40, 244, 102, 143, 54,
-    65, 25, 63, 161, 1, 216, 80, 73, 209, 76, 132, 187, 208, 89, 18, 169,
-    200, 196, 135, 130, 116, 188, 159, 86, 164, 100, 109, 198, 173, 186, 3, 64,
-    52, 217, 226, 250, 124, 123, 5, 202, 38, 147, 118, 126, 255, 82, 85, 212,
-    207, 206, 59, 227, 47, 16, 58, 17, 182, 189, 28, 42, 223, 183, 170, 213,
-    119, 248, 152, 2, 44, 154, 163, 70, 221, 153, 101, 155, 167, 43, 172, 9,
-    129, 22, 39, 253, 19, 98, 108, 110, 79, 113, 224, 232, 178, 185, 112, 104,
-    218, 246, 97, 228, 251, 34, 242, 193, 238, 210, 144, 12, 191, 179, 162, 241,
-    81, 51, 145, 235, 249, 14, 239, 107, 49, 192, 214, 31, 181, 199, 106, 157,
-    184, 84, 204, 176, 115, 121, 50, 45, 127, 4, 150, 254, 138, 236, 205, 93,
-    222, 114, 67, 29, 24, 72, 243, 141, 128, 195, 78, 66, 215, 61, 156, 180);
-const int matc_grad[48] = int[48](
-    1, 1, 0, -1, 1, 0, 1, -1, 0, -1, -1, 0, 1, 0, 1, -1,
-    0, 1, 1, 0, -1, -1, 0, -1, 0, 1, 1, 0, -1, 1, 0, 1,
-    -1, 0, -1, -1, 1, 1, 0, 0, -1, 1, -1, 1, 0, 0, -1, -1);
-
 // fmod(x, 256), in (-256, 256), exactly, as noise.wrap: for a power of
 // two it is x - 256 * trunc(x / 256), every step exact (GLSL's mod() is not
 // fmod: it rounds, and its result has the sign of y).
 float matc_wrap(float x)
 {
-    MATC_PRECISE float r = x - 256.0 * trunc(x / 256.0);
+    MATC_PRECISE float r = x - matc_period * trunc(x / matc_period);
     return r;
 }
 
@@ -297,146 +237,534 @@ float matc_point(vec3 p)
             for (int di = -1; di <= 1; di++) {
                 int h = matc_hash3(c.x + di, c.y + dj, c.z + dk);
                 MATC_PRECISE vec3 d = (vec3(float(di), float(dj), float(dk))
-                    + vec3(float(matc_perm[(h + 1) & 255]), float(matc_perm[(h + 2) & 255]),
-                           float(matc_perm[(h + 3) & 255])) * 0.00390625) - f;
+                    + vec3(float(matc_perm[(h + matc_point_salt[0]) & 255]), float(matc_perm[(h + matc_point_salt[1]) & 255]),
+                           float(matc_perm[(h + matc_point_salt[2]) & 255])) * matc_point_jitter_scale) - f;
                 MATC_PRECISE float dd = d.x * d.x + d.y * d.y + d.z * d.z;
                 if (dd < best) {
                     best = dd;
-                    value = float(matc_perm[(h + 4) & 255]) * 0.003921569;
+                    value = float(matc_perm[(h + matc_point_salt[3]) & 255]) * matc_point_value_scale;
                 }
             }
     return clamp(value, 0.0, 1.0);
 }
 
-// Noise fragment type 0: NaN where a coordinate is not finite (no lattice cell).
-vec3 matc_noise0(vec3 p)
+// xp.noise: the lattice walks at p, wrapped onto their period; NaN where a
+// coordinate is not finite (there is no lattice cell).
+float matc_noise_perlin(vec3 p)
 {
     if (any(isnan(p)) || any(isinf(p)))
-        return vec3(uintBitsToFloat(0x7fc00000u));
-    float n = matc_perlin(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
-    MATC_PRECISE float r = n * 0.5 + 0.5;
-    return vec3(r);
+        return uintBitsToFloat(0x7fc00000u);
+    return matc_perlin(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
 }
 
-// Noise fragment type 1: NaN where a coordinate is not finite (no lattice cell).
-vec3 matc_noise1(vec3 p)
+float matc_noise_point(vec3 p)
 {
     if (any(isnan(p)) || any(isinf(p)))
-        return vec3(uintBitsToFloat(0x7fc00000u));
-    float n = matc_perlin(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
-    MATC_PRECISE float r = n;
-    return vec3(r);
-}
-
-// Noise fragment type 2: NaN where a coordinate is not finite (no lattice cell).
-vec3 matc_noise2(vec3 p)
-{
-    if (any(isnan(p)) || any(isinf(p)))
-        return vec3(uintBitsToFloat(0x7fc00000u));
-    float n = matc_point(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
-    MATC_PRECISE float r = n;
-    return vec3(r);
-}
-
-// Noise fragment type 3: NaN where a coordinate is not finite (no lattice cell).
-vec3 matc_noise3(vec3 p)
-{
-    if (any(isnan(p)) || any(isinf(p)))
-        return vec3(uintBitsToFloat(0x7fc00000u));
-    float n = matc_point(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
-    MATC_PRECISE float r = n * 2.0 - 1.0;
-    return vec3(r);
+        return uintBitsToFloat(0x7fc00000u);
+    return matc_point(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
 }
 
 vec3 matc_every_fragment_color_front(MatcSurface s)
 {
-    MATC_PRECISE vec3 t0 = vec3(s.layer_vertex.x, s.layer_vertex.y, s.layer_vertex.z);   // pos
-    MATC_PRECISE vec3 t1 = (t0 * vec3(3.0));
-    MATC_PRECISE vec3 t2 = matc_noise0(t1);   // n0
-    MATC_PRECISE vec3 t3;   // sq
-    {
-        float v = t2.x;
-        if (isnan(v)) t3 = vec3(uintBitsToFloat(0x7fc00000u));
-        else if (v <= 0.0) t3 = vec3(0.0);
-        else if (v >= 1.0) t3 = vec3(1.0);
-        else if (v < 0.5) { t3 = (v - 0.0) <= (0.5 - v) ? vec3(0.0) : vec3(0.5019608); }
-        else if (v < 1.0) { t3 = (v - 0.5) <= (1.0 - v) ? vec3(0.5019608) : vec3(1.0); }
+    MATC_PRECISE float s1 = s.layer_vertex.x * 3.0;
+    MATC_PRECISE float s2 = s.layer_vertex.y * 3.0;
+    MATC_PRECISE float s3 = s.layer_vertex.z * 3.0;
+    MATC_PRECISE vec3 t4 = vec3(s1, s2, s3);
+    MATC_PRECISE float s5 = matc_noise_perlin(t4);
+    MATC_PRECISE float s6 = s5 * 0.5;
+    MATC_PRECISE float s7 = s6 + 0.5;
+    MATC_PRECISE vec3 t8 = vec3(s7, s7, s7);   // n0
+    int i9 = (0.0 <= t8.x && t8.x < 0.5) ? 0 : (0.5 <= t8.x && t8.x < 1.0) ? 1 : -1;
+    bool b10 = i9 >= 0;
+    int i11 = b10 ? i9 : 0;
+    int i12 = i11 + 1;
+    MATC_PRECISE float s13 = i11 == 0 ? 0.0 : i11 == 1 ? 0.5 : 1.0;
+    MATC_PRECISE float s14 = i12 == 0 ? 0.0 : i12 == 1 ? 0.5 : 1.0;
+    MATC_PRECISE float s15 = t8.x - s13;
+    MATC_PRECISE float s16 = s14 - t8.x;
+    bool b17 = s15 <= s16;
+    MATC_PRECISE float s18 = i11 == 0 ? 0.0 : i11 == 1 ? 0.5019608 : 1.0;
+    MATC_PRECISE float s19 = i12 == 0 ? 0.0 : i12 == 1 ? 0.5019608 : 1.0;
+    MATC_PRECISE float s20 = b17 ? s18 : s19;
+    MATC_PRECISE float s21 = b10 ? s20 : 1.0;
+    bool b22 = t8.x >= 1.0;
+    MATC_PRECISE float s23 = b22 ? 1.0 : s21;
+    bool b24 = t8.x <= 0.0;
+    MATC_PRECISE float s25 = b24 ? 0.0 : s23;
+    bool b26 = isnan(t8.x);
+    MATC_PRECISE float s27 = b26 ? uintBitsToFloat(0x7fc00000u) : s25;
+    MATC_PRECISE vec3 t28 = vec3(s27, s27, s27);   // sq
+    MATC_PRECISE vec3 t29 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
+    MATC_PRECISE float s30 = t29.x * 5.0;
+    MATC_PRECISE float s31 = t29.y * 5.0;
+    MATC_PRECISE vec3 t32 = vec3(s30, s31, 0.0);
+    MATC_PRECISE float s33 = matc_noise_perlin(t32);
+    MATC_PRECISE vec3 t34 = vec3(s33, s33, s33);   // n1
+    int i35 = (-1.0 <= t34.y && t34.y < 1.0) ? 0 : -1;
+    bool b36 = i35 >= 0;
+    int i37 = b36 ? i35 : 0;
+    int i38 = i37 + 1;
+    MATC_PRECISE float s39 = i37 == 0 ? -1.0 : 1.0;
+    MATC_PRECISE float s40 = i38 == 0 ? -1.0 : 1.0;
+    MATC_PRECISE float s41 = t34.y - s39;
+    MATC_PRECISE float s42 = s40 - s39;
+    MATC_PRECISE float s43 = matc_divide(s41, s42);
+    bool b44 = s39 == uintBitsToFloat(0xff800000u);
+    MATC_PRECISE float s45 = b44 ? 1.0 : s43;
+    bool b46 = s40 == uintBitsToFloat(0x7f800000u);
+    MATC_PRECISE float s47 = b46 ? 0.0 : s45;
+    MATC_PRECISE float s48 = i37 == 0 ? 1.0 : 0.0;
+    MATC_PRECISE float s49 = i38 == 0 ? 1.0 : 0.0;
+    MATC_PRECISE float s50 = 1.0 - s47;
+    MATC_PRECISE float s51 = s48 * s50;
+    MATC_PRECISE float s52 = s49 * s47;
+    MATC_PRECISE float s53 = s51 + s52;
+    bool b54 = s47 == 0.0;
+    bool b55 = s47 == 1.0;
+    MATC_PRECISE float s56 = b55 ? s49 : s53;
+    MATC_PRECISE float s57 = b54 ? s48 : s56;
+    MATC_PRECISE float s58 = b36 ? s57 : 0.0;
+    bool b59 = t34.y >= 1.0;
+    MATC_PRECISE float s60 = b59 ? 0.0 : s58;
+    bool b61 = t34.y <= -1.0;
+    MATC_PRECISE float s62 = b61 ? 1.0 : s60;
+    bool b63 = isnan(t34.y);
+    MATC_PRECISE float s64 = b63 ? uintBitsToFloat(0x7fc00000u) : s62;
+    MATC_PRECISE float s65 = 0.0 * s50;
+    MATC_PRECISE float s66 = 0.0 * s47;
+    MATC_PRECISE float s67 = s65 + s66;
+    MATC_PRECISE float s68 = b55 ? 0.0 : s67;
+    MATC_PRECISE float s69 = b54 ? 0.0 : s68;
+    MATC_PRECISE float s70 = b36 ? s69 : 0.0;
+    MATC_PRECISE float s71 = b59 ? 0.0 : s70;
+    MATC_PRECISE float s72 = b61 ? 0.0 : s71;
+    MATC_PRECISE float s73 = b63 ? uintBitsToFloat(0x7fc00000u) : s72;
+    MATC_PRECISE float s74 = i37 == 0 ? 0.0 : 1.0;
+    MATC_PRECISE float s75 = i38 == 0 ? 0.0 : 1.0;
+    MATC_PRECISE float s76 = s74 * s50;
+    MATC_PRECISE float s77 = s75 * s47;
+    MATC_PRECISE float s78 = s76 + s77;
+    MATC_PRECISE float s79 = b55 ? s75 : s78;
+    MATC_PRECISE float s80 = b54 ? s74 : s79;
+    MATC_PRECISE float s81 = b36 ? s80 : 1.0;
+    MATC_PRECISE float s82 = b59 ? 1.0 : s81;
+    MATC_PRECISE float s83 = b61 ? 0.0 : s82;
+    MATC_PRECISE float s84 = b63 ? uintBitsToFloat(0x7fc00000u) : s83;
+    MATC_PRECISE vec3 t85 = vec3(s64, s73, s84);   // li
+    MATC_PRECISE float s86 = matc_noise_point(s.layer_vertex);
+    MATC_PRECISE vec3 t87 = vec3(s86, s86, s86);   // n2
+    MATC_PRECISE float s88 = t28.x * t87.x;
+    MATC_PRECISE float s89 = 1.0 - t87.x;
+    MATC_PRECISE float s90 = t85.x * s89;
+    MATC_PRECISE float s91 = s88 + s90;
+    bool b92 = t87.x == 1.0;
+    bool b93 = t87.x == 0.0;
+    MATC_PRECISE float s94 = b93 ? t85.x : s91;
+    MATC_PRECISE float s95 = b92 ? t28.x : s94;
+    MATC_PRECISE float s96 = t28.y * t87.y;
+    MATC_PRECISE float s97 = 1.0 - t87.y;
+    MATC_PRECISE float s98 = t85.y * s97;
+    MATC_PRECISE float s99 = s96 + s98;
+    bool b100 = t87.y == 1.0;
+    bool b101 = t87.y == 0.0;
+    MATC_PRECISE float s102 = b101 ? t85.y : s99;
+    MATC_PRECISE float s103 = b100 ? t28.y : s102;
+    MATC_PRECISE float s104 = t28.z * t87.z;
+    MATC_PRECISE float s105 = 1.0 - t87.z;
+    MATC_PRECISE float s106 = t85.z * s105;
+    MATC_PRECISE float s107 = s104 + s106;
+    bool b108 = t87.z == 1.0;
+    bool b109 = t87.z == 0.0;
+    MATC_PRECISE float s110 = b109 ? t85.z : s107;
+    MATC_PRECISE float s111 = b108 ? t28.z : s110;
+    MATC_PRECISE vec3 t112 = vec3(s95, s103, s111);
+    MATC_PRECISE float s113 = t29.x * 2.0;
+    MATC_PRECISE float s114 = t29.y * 2.0;
+    MATC_PRECISE vec3 t115 = vec3(s113, s114, 0.0);
+    MATC_PRECISE vec3 v116 = matc_sample(matc_bitmap_4, t115.x, t115.y, false, ivec3(0, 1, 2));
+    MATC_PRECISE float s117 = v116.x * 0.5;
+    MATC_PRECISE float s118 = v116.y * 0.25;
+    MATC_PRECISE float s119 = s117 + s118;
+    MATC_PRECISE float s120 = v116.x * -1.0;
+    MATC_PRECISE float s121 = v116.z * 2.0;
+    MATC_PRECISE float s122 = s120 + s121;
+    MATC_PRECISE vec3 t123 = vec3(s119, v116.y, s122);   // m
+    int i124 = (0.0 <= s.view.z && s.view.z < 0.3) ? 0 : (0.3 <= s.view.z && s.view.z < 1.0) ? 1 : -1;
+    bool b125 = i124 >= 0;
+    int i126 = b125 ? i124 : 0;
+    int i127 = i126 + 1;
+    MATC_PRECISE float s128 = i126 == 0 ? 0.0 : i126 == 1 ? 0.3 : 1.0;
+    MATC_PRECISE float s129 = i127 == 0 ? 0.0 : i127 == 1 ? 0.3 : 1.0;
+    MATC_PRECISE float s130 = s.view.z - s128;
+    MATC_PRECISE float s131 = s129 - s128;
+    MATC_PRECISE float s132 = matc_divide(s130, s131);
+    bool b133 = s128 == uintBitsToFloat(0xff800000u);
+    MATC_PRECISE float s134 = b133 ? 1.0 : s132;
+    bool b135 = s129 == uintBitsToFloat(0x7f800000u);
+    MATC_PRECISE float s136 = b135 ? 0.0 : s134;
+    MATC_PRECISE float s137 = s136 * s136;
+    MATC_PRECISE float s138 = 2.0 * s136;
+    MATC_PRECISE float s139 = 3.0 - s138;
+    MATC_PRECISE float s140 = s137 * s139;
+    MATC_PRECISE float s141 = i126 == 0 ? 0.1 : i126 == 1 ? 0.5 : 0.9;
+    MATC_PRECISE float s142 = i127 == 0 ? 0.1 : i127 == 1 ? 0.5 : 0.9;
+    MATC_PRECISE float s143 = 1.0 - s140;
+    MATC_PRECISE float s144 = s141 * s143;
+    MATC_PRECISE float s145 = s142 * s140;
+    MATC_PRECISE float s146 = s144 + s145;
+    bool b147 = s140 == 0.0;
+    bool b148 = s140 == 1.0;
+    MATC_PRECISE float s149 = b148 ? s142 : s146;
+    MATC_PRECISE float s150 = b147 ? s141 : s149;
+    MATC_PRECISE float s151 = b125 ? s150 : 0.9;
+    bool b152 = s.view.z >= 1.0;
+    MATC_PRECISE float s153 = b152 ? 0.9 : s151;
+    bool b154 = s.view.z <= 0.0;
+    MATC_PRECISE float s155 = b154 ? 0.1 : s153;
+    bool b156 = isnan(s.view.z);
+    MATC_PRECISE float s157 = b156 ? uintBitsToFloat(0x7fc00000u) : s155;
+    MATC_PRECISE vec3 t158 = vec3(s157, s157, s157);   // sm
+    MATC_PRECISE float s159 = t123.x * matc_animation_pulse.x;
+    MATC_PRECISE float s160 = 1.0 - matc_animation_pulse.x;
+    MATC_PRECISE float s161 = t158.x * s160;
+    MATC_PRECISE float s162 = s159 + s161;
+    bool b163 = matc_animation_pulse.x == 1.0;
+    bool b164 = matc_animation_pulse.x == 0.0;
+    MATC_PRECISE float s165 = b164 ? t158.x : s162;
+    MATC_PRECISE float s166 = b163 ? t123.x : s165;
+    MATC_PRECISE float s167 = t123.y * matc_animation_pulse.y;
+    MATC_PRECISE float s168 = 1.0 - matc_animation_pulse.y;
+    MATC_PRECISE float s169 = t158.y * s168;
+    MATC_PRECISE float s170 = s167 + s169;
+    bool b171 = matc_animation_pulse.y == 1.0;
+    bool b172 = matc_animation_pulse.y == 0.0;
+    MATC_PRECISE float s173 = b172 ? t158.y : s170;
+    MATC_PRECISE float s174 = b171 ? t123.y : s173;
+    MATC_PRECISE float s175 = t123.z * matc_animation_pulse.z;
+    MATC_PRECISE float s176 = 1.0 - matc_animation_pulse.z;
+    MATC_PRECISE float s177 = t158.z * s176;
+    MATC_PRECISE float s178 = s175 + s177;
+    bool b179 = matc_animation_pulse.z == 1.0;
+    bool b180 = matc_animation_pulse.z == 0.0;
+    MATC_PRECISE float s181 = b180 ? t158.z : s178;
+    MATC_PRECISE float s182 = b179 ? t123.z : s181;
+    MATC_PRECISE vec3 t183 = vec3(s166, s174, s182);
+    MATC_PRECISE float s184 = t29.x * 7.0;
+    MATC_PRECISE float s185 = t29.y * 7.0;
+    MATC_PRECISE vec3 t186 = vec3(s184, s185, 0.0);
+    MATC_PRECISE float s187 = matc_noise_point(t186);
+    MATC_PRECISE float s188 = s187 * 2.0;
+    MATC_PRECISE float s189 = s188 - 1.0;
+    MATC_PRECISE vec3 t190 = vec3(s189, s189, s189);   // n3
+    MATC_PRECISE float s191 = t183.x * t190.x;
+    MATC_PRECISE float s192 = t183.y * t190.y;
+    MATC_PRECISE float s193 = t183.z * t190.z;
+    MATC_PRECISE vec3 t194 = vec3(s191, s192, s193);
+    MATC_PRECISE vec3 v195 = matc_sample(matc_bitmap_5, t29.x, t29.y, true, ivec3(1, 0, -1));
+    MATC_PRECISE float s196 = v195.x + 2.0;
+    MATC_PRECISE float s197 = v195.y + 2.0;
+    MATC_PRECISE float s198 = v195.z + 2.0;
+    MATC_PRECISE vec3 t199 = vec3(s196, s197, s198);
+    MATC_PRECISE float s200 = matc_divide(t194.x, t199.x);
+    MATC_PRECISE float s201 = matc_divide(t194.y, t199.y);
+    MATC_PRECISE float s202 = matc_divide(t194.z, t199.z);
+    MATC_PRECISE vec3 t203 = vec3(s200, s201, s202);
+    MATC_PRECISE float s204 = t112.x - t203.x;
+    MATC_PRECISE float s205 = t112.y - t203.y;
+    MATC_PRECISE float s206 = t112.z - t203.z;
+    MATC_PRECISE vec3 t207 = vec3(s204, s205, s206);   // mixed
+    MATC_PRECISE float s208 = matc_minimum(t207.x, 1.0);
+    MATC_PRECISE float s209 = matc_minimum(t207.y, 1.0);
+    MATC_PRECISE float s210 = matc_minimum(t207.z, 1.0);
+    MATC_PRECISE vec3 t211 = vec3(s208, s209, s210);
+    MATC_PRECISE float s212 = matc_maximum(t211.x, -1.0);
+    MATC_PRECISE float s213 = matc_maximum(t211.y, -1.0);
+    MATC_PRECISE float s214 = matc_maximum(t211.z, -1.0);
+    MATC_PRECISE vec3 t215 = vec3(s212, s213, s214);   // limited
+    MATC_PRECISE float s216 = 0.0;
+    MATC_PRECISE float s217 = 0.0;
+    MATC_PRECISE float s218 = 0.0;
+    for (int light219 = 0; light219 < matc_light_count && light219 < 8; light219++) {
+        bool b220 = matc_light_vector[light219].w == 0.0;
+        MATC_PRECISE float s221 = matc_light_vector[light219].x - s.position.x;
+        MATC_PRECISE float s222 = matc_light_vector[light219].y - s.position.y;
+        MATC_PRECISE float s223 = matc_light_vector[light219].z - s.position.z;
+        MATC_PRECISE float s224 = s221 * s221;
+        MATC_PRECISE float s225 = s222 * s222;
+        MATC_PRECISE float s226 = s224 + s225;
+        MATC_PRECISE float s227 = s223 * s223;
+        MATC_PRECISE float s228 = s226 + s227;
+        MATC_PRECISE float s229 = sqrt(s228);
+        MATC_PRECISE float s230 = matc_divide(1.0, s229);
+        bool b231 = s228 > 0.0;
+        MATC_PRECISE float s232 = s221 * s230;
+        MATC_PRECISE float s233 = b231 ? s232 : 0.0;
+        MATC_PRECISE float s234 = s222 * s230;
+        MATC_PRECISE float s235 = b231 ? s234 : 0.0;
+        MATC_PRECISE float s236 = s223 * s230;
+        MATC_PRECISE float s237 = b231 ? s236 : 0.0;
+        MATC_PRECISE float s238 = matc_divide(1.0, s228);
+        MATC_PRECISE float s239 = b231 ? s238 : 0.0;
+        MATC_PRECISE float s240 = b220 ? matc_light_vector[light219].x : s233;
+        MATC_PRECISE float s241 = b220 ? matc_light_vector[light219].y : s235;
+        MATC_PRECISE float s242 = b220 ? matc_light_vector[light219].z : s237;
+        MATC_PRECISE float s243 = b220 ? 1.0 : s239;
+        MATC_PRECISE float s244 = s.normal.x * s240;
+        MATC_PRECISE float s245 = s.normal.y * s241;
+        MATC_PRECISE float s246 = s244 + s245;
+        MATC_PRECISE float s247 = s.normal.z * s242;
+        MATC_PRECISE float s248 = s246 + s247;
+        MATC_PRECISE float s249 = matc_relu(s248);
+        MATC_PRECISE float s250 = 1.0 * s249;
+        MATC_PRECISE float s251 = 1.0 + s248;
+        MATC_PRECISE float s252 = 0.0 * s251;
+        MATC_PRECISE float s253 = s252 * 0.25;
+        MATC_PRECISE float s254 = s250 + s253;
+        MATC_PRECISE float s255 = s254 * s243;
+        MATC_PRECISE float s256 = matc_light_color[light219].x * s255;
+        MATC_PRECISE float s257 = matc_light_color[light219].y * s255;
+        MATC_PRECISE float s258 = matc_light_color[light219].z * s255;
+        s216 = s216 + s256;
+        s217 = s217 + s257;
+        s218 = s218 + s258;
     }
-    MATC_PRECISE vec3 t4 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
-    MATC_PRECISE vec3 t5 = (t4 * vec3(5.0));
-    MATC_PRECISE vec3 t6 = matc_noise1(t5);   // n1
-    MATC_PRECISE vec3 t7;   // li
-    {
-        float v = t6.y;
-        if (isnan(v)) t7 = vec3(uintBitsToFloat(0x7fc00000u));
-        else if (v <= -1.0) t7 = vec3(1.0, 0.0, 0.0);
-        else if (v >= 1.0) t7 = vec3(0.0, 0.0, 1.0);
-        else if (v < 1.0) { MATC_PRECISE float t = (v - -1.0) / (1.0 - -1.0); t7 = t == 0.0 ? vec3(1.0, 0.0, 0.0) : t == 1.0 ? vec3(0.0, 0.0, 1.0) : vec3(1.0, 0.0, 0.0) * (1.0 - t) + vec3(0.0, 0.0, 1.0) * t; }
+    MATC_PRECISE vec3 t259 = vec3(s216, s217, s218);
+    MATC_PRECISE vec3 v260 = matc_irradiance(s.normal, 0.5);
+    MATC_PRECISE float s261 = 0.0 + v260.x;
+    MATC_PRECISE float s262 = 0.0 + v260.y;
+    MATC_PRECISE float s263 = 0.0 + v260.z;
+    MATC_PRECISE vec3 t264 = vec3(s261, s262, s263);
+    MATC_PRECISE float s265 = t259.x + t264.x;
+    MATC_PRECISE float s266 = t259.y + t264.y;
+    MATC_PRECISE float s267 = t259.z + t264.z;
+    MATC_PRECISE vec3 t268 = vec3(s265, s266, s267);
+    MATC_PRECISE float s269 = 0.0;
+    MATC_PRECISE float s270 = 0.0;
+    MATC_PRECISE float s271 = 0.0;
+    for (int light272 = 0; light272 < matc_light_count && light272 < 8; light272++) {
+        bool b273 = matc_light_vector[light272].w == 0.0;
+        MATC_PRECISE float s274 = matc_light_vector[light272].x - s.position.x;
+        MATC_PRECISE float s275 = matc_light_vector[light272].y - s.position.y;
+        MATC_PRECISE float s276 = matc_light_vector[light272].z - s.position.z;
+        MATC_PRECISE float s277 = s274 * s274;
+        MATC_PRECISE float s278 = s275 * s275;
+        MATC_PRECISE float s279 = s277 + s278;
+        MATC_PRECISE float s280 = s276 * s276;
+        MATC_PRECISE float s281 = s279 + s280;
+        MATC_PRECISE float s282 = sqrt(s281);
+        MATC_PRECISE float s283 = matc_divide(1.0, s282);
+        bool b284 = s281 > 0.0;
+        MATC_PRECISE float s285 = s274 * s283;
+        MATC_PRECISE float s286 = b284 ? s285 : 0.0;
+        MATC_PRECISE float s287 = s275 * s283;
+        MATC_PRECISE float s288 = b284 ? s287 : 0.0;
+        MATC_PRECISE float s289 = s276 * s283;
+        MATC_PRECISE float s290 = b284 ? s289 : 0.0;
+        MATC_PRECISE float s291 = matc_divide(1.0, s281);
+        MATC_PRECISE float s292 = b284 ? s291 : 0.0;
+        MATC_PRECISE float s293 = b273 ? matc_light_vector[light272].x : s286;
+        MATC_PRECISE float s294 = b273 ? matc_light_vector[light272].y : s288;
+        MATC_PRECISE float s295 = b273 ? matc_light_vector[light272].z : s290;
+        MATC_PRECISE float s296 = b273 ? 1.0 : s292;
+        MATC_PRECISE float s297 = s.normal.x * s293;
+        MATC_PRECISE float s298 = s.normal.y * s294;
+        MATC_PRECISE float s299 = s297 + s298;
+        MATC_PRECISE float s300 = s.normal.z * s295;
+        MATC_PRECISE float s301 = s299 + s300;
+        MATC_PRECISE float s302 = matc_relu(s301);
+        MATC_PRECISE float s303 = 0.75 * s302;
+        MATC_PRECISE float s304 = 1.0 + s301;
+        MATC_PRECISE float s305 = 0.25 * s304;
+        MATC_PRECISE float s306 = s305 * 0.25;
+        MATC_PRECISE float s307 = s303 + s306;
+        MATC_PRECISE float s308 = s307 * s296;
+        MATC_PRECISE float s309 = matc_light_color[light272].x * s308;
+        MATC_PRECISE float s310 = matc_light_color[light272].y * s308;
+        MATC_PRECISE float s311 = matc_light_color[light272].z * s308;
+        s269 = s269 + s309;
+        s270 = s270 + s310;
+        s271 = s271 + s311;
     }
-    MATC_PRECISE vec3 t8 = matc_noise2(t0);   // n2
-    MATC_PRECISE vec3 t9 = matc_fade(t3, t7, t8);
-    MATC_PRECISE vec3 t10 = (t4 * vec3(2.0));
-    MATC_PRECISE vec3 t11 = matc_sample(matc_bitmap_4, t10.x, t10.y, false, ivec3(0, 1, 2));   // tex
-    MATC_PRECISE vec3 t12 = vec3(t11.x * 0.5 + t11.y * 0.25, t11.y, t11.x * -1.0 + t11.z * 2.0);   // m
-    MATC_PRECISE vec3 t13;   // sm
-    {
-        float v = s.view.z;
-        if (isnan(v)) t13 = vec3(uintBitsToFloat(0x7fc00000u));
-        else if (v <= 0.0) t13 = vec3(0.1);
-        else if (v >= 1.0) t13 = vec3(0.9);
-        else if (v < 0.3) { MATC_PRECISE float t = (v - 0.0) / (0.3 - 0.0); t = t * t * (3.0 - 2.0 * t); t13 = t == 0.0 ? vec3(0.1) : t == 1.0 ? vec3(0.5) : vec3(0.1) * (1.0 - t) + vec3(0.5) * t; }
-        else if (v < 1.0) { MATC_PRECISE float t = (v - 0.3) / (1.0 - 0.3); t = t * t * (3.0 - 2.0 * t); t13 = t == 0.0 ? vec3(0.5) : t == 1.0 ? vec3(0.9) : vec3(0.5) * (1.0 - t) + vec3(0.9) * t; }
-    }
-    MATC_PRECISE vec3 t14 = matc_fade(t12, t13, matc_animation_pulse);
-    MATC_PRECISE vec3 t15 = (t4 * vec3(7.0));
-    MATC_PRECISE vec3 t16 = matc_noise3(t15);   // n3
-    MATC_PRECISE vec3 t17 = (t14 * t16);
-    MATC_PRECISE vec3 t18 = matc_sample(matc_bitmap_5, t4.x, t4.y, true, ivec3(1, 0, -1));   // smooth
-    MATC_PRECISE vec3 t19 = (t18 + vec3(2.0));
-    MATC_PRECISE vec3 t20 = matc_divide(t17, t19);
-    MATC_PRECISE vec3 t21 = (t9 - t20);   // mixed
-    MATC_PRECISE vec3 t22 = matc_minimum(t21, vec3(1.0));
-    MATC_PRECISE vec3 t23 = matc_maximum(t22, vec3(-1.0));   // limited
-    MATC_PRECISE vec3 t24 = vec3(0.0) + matc_direct(s.position, s.normal, 0.0);
-    MATC_PRECISE vec3 t25 = vec3(0.0) + matc_irradiance(s.normal, 0.5);
-    MATC_PRECISE vec3 t26 = (t24 + t25);
-    MATC_PRECISE vec3 t27 = vec3(0.0) + matc_direct(s.position, s.normal, 0.25) + matc_irradiance(s.normal, 0.25);
-    MATC_PRECISE vec3 t28 = (t26 + t27);   // lights
-    MATC_PRECISE vec3 t29 = (t23 * t28);
-    return t29;
+    MATC_PRECISE vec3 v312 = matc_irradiance(s.normal, 0.25);
+    MATC_PRECISE float s313 = s269 + v312.x;
+    MATC_PRECISE float s314 = s270 + v312.y;
+    MATC_PRECISE float s315 = s271 + v312.z;
+    MATC_PRECISE vec3 t316 = vec3(s313, s314, s315);
+    MATC_PRECISE float s317 = t268.x + t316.x;
+    MATC_PRECISE float s318 = t268.y + t316.y;
+    MATC_PRECISE float s319 = t268.z + t316.z;
+    MATC_PRECISE vec3 t320 = vec3(s317, s318, s319);   // lights
+    MATC_PRECISE float s321 = t215.x * t320.x;
+    MATC_PRECISE float s322 = t215.y * t320.y;
+    MATC_PRECISE float s323 = t215.z * t320.z;
+    MATC_PRECISE vec3 t324 = vec3(s321, s322, s323);
+    return t324;
 }
 
 vec3 matc_every_fragment_color_back(MatcSurface s)
 {
-    MATC_PRECISE vec3 t0 = vec3(0.0) + matc_direct(s.position, -s.normal, 0.0);
-    MATC_PRECISE vec3 t1 = vec3(0.0) + matc_irradiance(-s.normal, 0.0);
-    MATC_PRECISE vec3 t2 = (t0 + t1);
-    MATC_PRECISE vec3 t3 = vec3(0.0) + matc_direct(s.position, -s.normal, 1.0) + matc_irradiance(-s.normal, 1.0);
-    MATC_PRECISE vec3 t4 = (t2 + t3);   // backs
-    MATC_PRECISE vec3 t5 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
-    MATC_PRECISE vec3 t6 = (t5 * vec3(2.0));
-    MATC_PRECISE vec3 t7 = matc_sample(matc_bitmap_4, t6.x, t6.y, false, ivec3(0, 1, 2));   // tex
-    MATC_PRECISE vec3 t8 = matc_minimum(t7, vec3(0.5));
-    MATC_PRECISE vec3 t9 = (t4 * t8);
-    return t9;
+    MATC_PRECISE float s1 = -s.normal.x;
+    MATC_PRECISE float s2 = -s.normal.y;
+    MATC_PRECISE float s3 = -s.normal.z;
+    MATC_PRECISE float s4 = 0.0;
+    MATC_PRECISE float s5 = 0.0;
+    MATC_PRECISE float s6 = 0.0;
+    for (int light7 = 0; light7 < matc_light_count && light7 < 8; light7++) {
+        bool b8 = matc_light_vector[light7].w == 0.0;
+        MATC_PRECISE float s9 = matc_light_vector[light7].x - s.position.x;
+        MATC_PRECISE float s10 = matc_light_vector[light7].y - s.position.y;
+        MATC_PRECISE float s11 = matc_light_vector[light7].z - s.position.z;
+        MATC_PRECISE float s12 = s9 * s9;
+        MATC_PRECISE float s13 = s10 * s10;
+        MATC_PRECISE float s14 = s12 + s13;
+        MATC_PRECISE float s15 = s11 * s11;
+        MATC_PRECISE float s16 = s14 + s15;
+        MATC_PRECISE float s17 = sqrt(s16);
+        MATC_PRECISE float s18 = matc_divide(1.0, s17);
+        bool b19 = s16 > 0.0;
+        MATC_PRECISE float s20 = s9 * s18;
+        MATC_PRECISE float s21 = b19 ? s20 : 0.0;
+        MATC_PRECISE float s22 = s10 * s18;
+        MATC_PRECISE float s23 = b19 ? s22 : 0.0;
+        MATC_PRECISE float s24 = s11 * s18;
+        MATC_PRECISE float s25 = b19 ? s24 : 0.0;
+        MATC_PRECISE float s26 = matc_divide(1.0, s16);
+        MATC_PRECISE float s27 = b19 ? s26 : 0.0;
+        MATC_PRECISE float s28 = b8 ? matc_light_vector[light7].x : s21;
+        MATC_PRECISE float s29 = b8 ? matc_light_vector[light7].y : s23;
+        MATC_PRECISE float s30 = b8 ? matc_light_vector[light7].z : s25;
+        MATC_PRECISE float s31 = b8 ? 1.0 : s27;
+        MATC_PRECISE float s32 = s1 * s28;
+        MATC_PRECISE float s33 = s2 * s29;
+        MATC_PRECISE float s34 = s32 + s33;
+        MATC_PRECISE float s35 = s3 * s30;
+        MATC_PRECISE float s36 = s34 + s35;
+        MATC_PRECISE float s37 = matc_relu(s36);
+        MATC_PRECISE float s38 = 1.0 * s37;
+        MATC_PRECISE float s39 = 1.0 + s36;
+        MATC_PRECISE float s40 = 0.0 * s39;
+        MATC_PRECISE float s41 = s40 * 0.25;
+        MATC_PRECISE float s42 = s38 + s41;
+        MATC_PRECISE float s43 = s42 * s31;
+        MATC_PRECISE float s44 = matc_light_color[light7].x * s43;
+        MATC_PRECISE float s45 = matc_light_color[light7].y * s43;
+        MATC_PRECISE float s46 = matc_light_color[light7].z * s43;
+        s4 = s4 + s44;
+        s5 = s5 + s45;
+        s6 = s6 + s46;
+    }
+    MATC_PRECISE vec3 t47 = vec3(s4, s5, s6);
+    MATC_PRECISE vec3 v48 = matc_irradiance(vec3(s1, s2, s3), 0.0);
+    MATC_PRECISE float s49 = 0.0 + v48.x;
+    MATC_PRECISE float s50 = 0.0 + v48.y;
+    MATC_PRECISE float s51 = 0.0 + v48.z;
+    MATC_PRECISE vec3 t52 = vec3(s49, s50, s51);
+    MATC_PRECISE float s53 = t47.x + t52.x;
+    MATC_PRECISE float s54 = t47.y + t52.y;
+    MATC_PRECISE float s55 = t47.z + t52.z;
+    MATC_PRECISE vec3 t56 = vec3(s53, s54, s55);
+    MATC_PRECISE float s57 = 0.0;
+    MATC_PRECISE float s58 = 0.0;
+    MATC_PRECISE float s59 = 0.0;
+    for (int light60 = 0; light60 < matc_light_count && light60 < 8; light60++) {
+        bool b61 = matc_light_vector[light60].w == 0.0;
+        MATC_PRECISE float s62 = matc_light_vector[light60].x - s.position.x;
+        MATC_PRECISE float s63 = matc_light_vector[light60].y - s.position.y;
+        MATC_PRECISE float s64 = matc_light_vector[light60].z - s.position.z;
+        MATC_PRECISE float s65 = s62 * s62;
+        MATC_PRECISE float s66 = s63 * s63;
+        MATC_PRECISE float s67 = s65 + s66;
+        MATC_PRECISE float s68 = s64 * s64;
+        MATC_PRECISE float s69 = s67 + s68;
+        MATC_PRECISE float s70 = sqrt(s69);
+        MATC_PRECISE float s71 = matc_divide(1.0, s70);
+        bool b72 = s69 > 0.0;
+        MATC_PRECISE float s73 = s62 * s71;
+        MATC_PRECISE float s74 = b72 ? s73 : 0.0;
+        MATC_PRECISE float s75 = s63 * s71;
+        MATC_PRECISE float s76 = b72 ? s75 : 0.0;
+        MATC_PRECISE float s77 = s64 * s71;
+        MATC_PRECISE float s78 = b72 ? s77 : 0.0;
+        MATC_PRECISE float s79 = matc_divide(1.0, s69);
+        MATC_PRECISE float s80 = b72 ? s79 : 0.0;
+        MATC_PRECISE float s81 = b61 ? matc_light_vector[light60].x : s74;
+        MATC_PRECISE float s82 = b61 ? matc_light_vector[light60].y : s76;
+        MATC_PRECISE float s83 = b61 ? matc_light_vector[light60].z : s78;
+        MATC_PRECISE float s84 = b61 ? 1.0 : s80;
+        MATC_PRECISE float s85 = s1 * s81;
+        MATC_PRECISE float s86 = s2 * s82;
+        MATC_PRECISE float s87 = s85 + s86;
+        MATC_PRECISE float s88 = s3 * s83;
+        MATC_PRECISE float s89 = s87 + s88;
+        MATC_PRECISE float s90 = matc_relu(s89);
+        MATC_PRECISE float s91 = 0.0 * s90;
+        MATC_PRECISE float s92 = 1.0 + s89;
+        MATC_PRECISE float s93 = 1.0 * s92;
+        MATC_PRECISE float s94 = s93 * 0.25;
+        MATC_PRECISE float s95 = s91 + s94;
+        MATC_PRECISE float s96 = s95 * s84;
+        MATC_PRECISE float s97 = matc_light_color[light60].x * s96;
+        MATC_PRECISE float s98 = matc_light_color[light60].y * s96;
+        MATC_PRECISE float s99 = matc_light_color[light60].z * s96;
+        s57 = s57 + s97;
+        s58 = s58 + s98;
+        s59 = s59 + s99;
+    }
+    MATC_PRECISE vec3 v100 = matc_irradiance(vec3(s1, s2, s3), 1.0);
+    MATC_PRECISE float s101 = s57 + v100.x;
+    MATC_PRECISE float s102 = s58 + v100.y;
+    MATC_PRECISE float s103 = s59 + v100.z;
+    MATC_PRECISE vec3 t104 = vec3(s101, s102, s103);
+    MATC_PRECISE float s105 = t56.x + t104.x;
+    MATC_PRECISE float s106 = t56.y + t104.y;
+    MATC_PRECISE float s107 = t56.z + t104.z;
+    MATC_PRECISE vec3 t108 = vec3(s105, s106, s107);   // backs
+    MATC_PRECISE vec3 t109 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
+    MATC_PRECISE float s110 = t109.x * 2.0;
+    MATC_PRECISE float s111 = t109.y * 2.0;
+    MATC_PRECISE vec3 t112 = vec3(s110, s111, 0.0);
+    MATC_PRECISE vec3 v113 = matc_sample(matc_bitmap_4, t112.x, t112.y, false, ivec3(0, 1, 2));
+    MATC_PRECISE float s114 = matc_minimum(v113.x, 0.5);
+    MATC_PRECISE float s115 = matc_minimum(v113.y, 0.5);
+    MATC_PRECISE float s116 = matc_minimum(v113.z, 0.5);
+    MATC_PRECISE vec3 t117 = vec3(s114, s115, s116);
+    MATC_PRECISE float s118 = t108.x * t117.x;
+    MATC_PRECISE float s119 = t108.y * t117.y;
+    MATC_PRECISE float s120 = t108.z * t117.z;
+    MATC_PRECISE vec3 t121 = vec3(s118, s119, s120);
+    return t121;
 }
 
 vec3 matc_every_fragment_displacement_front(MatcSurface s)
 {
-    MATC_PRECISE vec3 t0 = vec3(s.layer_vertex.x, s.layer_vertex.y, s.layer_vertex.z);   // pos
-    MATC_PRECISE vec3 t1 = (t0 * vec3(3.0));
-    MATC_PRECISE vec3 t2 = matc_noise0(t1);   // n0
-    MATC_PRECISE vec3 t3 = matc_maximum(t2, vec3(0.25));
-    MATC_PRECISE vec3 t4 = (t3 * vec3(0.01));
-    return t4;
+    MATC_PRECISE float s1 = s.layer_vertex.x * 3.0;
+    MATC_PRECISE float s2 = s.layer_vertex.y * 3.0;
+    MATC_PRECISE float s3 = s.layer_vertex.z * 3.0;
+    MATC_PRECISE vec3 t4 = vec3(s1, s2, s3);
+    MATC_PRECISE float s5 = matc_noise_perlin(t4);
+    MATC_PRECISE float s6 = s5 * 0.5;
+    MATC_PRECISE float s7 = s6 + 0.5;
+    MATC_PRECISE vec3 t8 = vec3(s7, s7, s7);   // n0
+    MATC_PRECISE float s9 = matc_maximum(t8.x, 0.25);
+    MATC_PRECISE float s10 = matc_maximum(t8.y, 0.25);
+    MATC_PRECISE float s11 = matc_maximum(t8.z, 0.25);
+    MATC_PRECISE vec3 t12 = vec3(s9, s10, s11);
+    MATC_PRECISE float s13 = t12.x * 0.01;
+    MATC_PRECISE float s14 = t12.y * 0.01;
+    MATC_PRECISE float s15 = t12.z * 0.01;
+    MATC_PRECISE vec3 t16 = vec3(s13, s14, s15);
+    return t16;
 }
 
 vec3 matc_every_fragment_audio_front(MatcSurface s)
 {
-    MATC_PRECISE vec3 t0 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
-    MATC_PRECISE vec3 t1 = (t0 * vec3(5.0));
-    MATC_PRECISE vec3 t2 = matc_noise1(t1);   // n1
-    return t2;
+    MATC_PRECISE vec3 t1 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
+    MATC_PRECISE float s2 = t1.x * 5.0;
+    MATC_PRECISE float s3 = t1.y * 5.0;
+    MATC_PRECISE vec3 t4 = vec3(s2, s3, 0.0);
+    MATC_PRECISE float s5 = matc_noise_perlin(t4);
+    MATC_PRECISE vec3 t6 = vec3(s5, s5, s5);   // n1
+    return t6;
 }
 
 vec3 matc_every_fragment_audio_back(MatcSurface s)

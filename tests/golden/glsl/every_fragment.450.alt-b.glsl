@@ -27,9 +27,53 @@ uniform sampler2D matc_env_image;
 uniform vec3 matc_env_irradiance = vec3(0.0, 0.0, 0.0);
 uniform sampler2D matc_bitmap_4;
 
-// Clamp min: IEEE 754-2019 minimum.  GLSL's min() leaves NaN and the sign of
+// Noise tables: matc.semantics.noise_tables (Perlin's improved-noise permutation and gradients).
+const int matc_perm[256] = int[256](
+    151, 160, 137, 91, 90, 15, 131, 13, 201, 95, 96, 53, 194, 233, 7, 225,
+    140, 36, 103, 30, 69, 142, 8, 99, 37, 240, 21, 10, 23, 190, 6, 148,
+    247, 120, 234, 75, 0, 26, 197, 62, 94, 252, 219, 203, 117, 35, 11, 32,
+    57, 177, 33, 88, 237, 149, 56, 87, 174, 20, 125, 136, 171, 168, 68, 175,
+    74, 165, 71, 134, 139, 48, 27, 166, 77, 146, 158, 231, 83, 111, 229, 122,
+    60, 211, 133, 230, 220, 105, 92, 41, 55, 46, 245, 40, 244, 102, 143, 54,
+    65, 25, 63, 161, 1, 216, 80, 73, 209, 76, 132, 187, 208, 89, 18, 169,
+    200, 196, 135, 130, 116, 188, 159, 86, 164, 100, 109, 198, 173, 186, 3, 64,
+    52, 217, 226, 250, 124, 123, 5, 202, 38, 147, 118, 126, 255, 82, 85, 212,
+    207, 206, 59, 227, 47, 16, 58, 17, 182, 189, 28, 42, 223, 183, 170, 213,
+    119, 248, 152, 2, 44, 154, 163, 70, 221, 153, 101, 155, 167, 43, 172, 9,
+    129, 22, 39, 253, 19, 98, 108, 110, 79, 113, 224, 232, 178, 185, 112, 104,
+    218, 246, 97, 228, 251, 34, 242, 193, 238, 210, 144, 12, 191, 179, 162, 241,
+    81, 51, 145, 235, 249, 14, 239, 107, 49, 192, 214, 31, 181, 199, 106, 157,
+    184, 84, 204, 176, 115, 121, 50, 45, 127, 4, 150, 254, 138, 236, 205, 93,
+    222, 114, 67, 29, 24, 72, 243, 141, 128, 195, 78, 66, 215, 61, 156, 180);
+const int matc_grad[48] = int[48](
+    1, 1, 0, -1, 1, 0, 1, -1, 0, -1, -1, 0, 1, 0, 1, -1,
+    0, 1, 1, 0, -1, -1, 0, -1, 0, 1, 1, 0, -1, 1, 0, 1,
+    -1, 0, -1, -1, 1, 1, 0, 0, -1, 1, -1, 1, 0, 0, -1, -1);
+const float matc_period = 256.0;
+const int matc_point_salt[4] = int[4](1, 2, 3, 4);
+const float matc_point_jitter_scale = 0.00390625;
+const float matc_point_value_scale = 0.003921569;
+
+// xp.div: IEEE 754 division.  Compilers fold a division by a constant
+// 0.0, or of one, to 0.0 (Mesa does, in precise code too); here x / 0 is a
+// signed infinity, 0 / x a signed zero, 0 / 0 and inf / inf NaN, and NaN
+// propagates.  Only finite, non-zero operands reach the driver's division.
+float matc_divide(float a, float b)
+{
+    uint sign = (floatBitsToUint(a) ^ floatBitsToUint(b)) & 0x80000000u;
+    if (isnan(a) || isnan(b) || (a == 0.0 && b == 0.0) || (isinf(a) && isinf(b)))
+        return uintBitsToFloat(0x7fc00000u);
+    if (b == 0.0 || isinf(a))
+        return uintBitsToFloat(sign | 0x7f800000u);
+    if (a == 0.0 || isinf(b))
+        return uintBitsToFloat(sign);
+    MATC_PRECISE float q = a / b;
+    return q;
+}
+
+// xp.minimum: IEEE 754-2019 minimum.  GLSL's min() leaves NaN and the sign of
 // zero to the driver; here NaN in gives NaN out and -0.0 is below +0.0.
-float matc_minimum1(float a, float b)
+float matc_minimum(float a, float b)
 {
     if (isnan(a) || isnan(b))
         return a + b;
@@ -37,13 +81,9 @@ float matc_minimum1(float a, float b)
         return floatBitsToInt(a) < 0 ? a : b;
     return a < b ? a : b;
 }
-vec3 matc_minimum(vec3 a, vec3 b)
-{
-    return vec3(matc_minimum1(a.x, b.x), matc_minimum1(a.y, b.y), matc_minimum1(a.z, b.z));
-}
 
-// Clamp max: IEEE 754-2019 maximum (NaN propagates, +0.0 is above -0.0).
-float matc_maximum1(float a, float b)
+// xp.maximum: IEEE 754-2019 maximum (NaN propagates, +0.0 is above -0.0).
+float matc_maximum(float a, float b)
 {
     if (isnan(a) || isnan(b))
         return a + b;
@@ -51,62 +91,11 @@ float matc_maximum1(float a, float b)
         return floatBitsToInt(a) < 0 ? b : a;
     return a > b ? a : b;
 }
-vec3 matc_maximum(vec3 a, vec3 b)
-{
-    return vec3(matc_maximum1(a.x, b.x), matc_maximum1(a.y, b.y), matc_maximum1(a.z, b.z));
-}
 
-// np.maximum(x, 0): NaN propagates (GLSL's max() need not), +-0 gives +0.
+// xp.relu, numpy's maximum(x, 0): NaN propagates (GLSL's max() need not), +-0 gives +0.
 float matc_relu(float x)
 {
     return isnan(x) ? x : (x > 0.0 ? x : 0.0);
-}
-
-vec3 matc_relu3(vec3 x)
-{
-    return vec3(matc_relu(x.x), matc_relu(x.y), matc_relu(x.z));
-}
-
-// a.b summed left to right (dot() may be fused or reordered).
-float matc_dot(vec3 a, vec3 b)
-{
-    MATC_PRECISE float r = a.x * b.x + a.y * b.y + a.z * b.z;
-    return r;
-}
-
-// Light i seen from p: the unit direction towards it and its attenuation.
-void matc_light_at(int i, vec3 p, out vec3 L, out float att)
-{
-    vec4 lv = matc_light_vector[i];
-    if (lv.w == 0.0) {
-        L = lv.xyz;
-        att = 1.0;
-        return;
-    }
-    MATC_PRECISE vec3 d = lv.xyz - p;
-    MATC_PRECISE float d2 = matc_dot(d, d);
-    MATC_PRECISE float inv = 1.0 / sqrt(d2);
-    MATC_PRECISE vec3 dl = d * inv;
-    MATC_PRECISE float a = 1.0 / d2;
-    L = d2 > 0.0 ? dl : vec3(0.0);
-    att = d2 > 0.0 ? a : 0.0;
-}
-
-// Direct light at normal n with normal falloff f: (1 - f) of a flat surface,
-// max(0, n.L), and f of random normals over the hemisphere, (1 + n.L) / 4.
-vec3 matc_direct(vec3 p, vec3 n, float f)
-{
-    MATC_PRECISE vec3 total = vec3(0.0);
-    for (int i = 0; i < matc_light_count && i < 8; i++) {
-        vec3 L;
-        float att;
-        matc_light_at(i, p, L, att);
-        MATC_PRECISE float c = matc_dot(n, L);
-        MATC_PRECISE float d = (1.0 - f) * matc_relu(c) + f * (1.0 + c) * 0.25;
-        MATC_PRECISE float w = d * att;
-        total = total + matc_light_color[i] * w;
-    }
-    return total;
 }
 
 // Bitmap look-up at (u, v), as evaluate's sample: u rightwards, v upwards,
@@ -157,7 +146,6 @@ vec4 matc_sample4(sampler2D img, float u, float v, bool filtered, bool clamp_v)
     MATC_PRECISE vec4 r = a * (1.0 - ty) + b * ty;
     return r;
 }
-
 
 // A texture fragment: components of the RGBA bitmap per channel (-1: none, 0).
 vec3 matc_sample(sampler2D img, float u, float v, bool filtered, ivec3 comps)
@@ -231,7 +219,6 @@ vec3 matc_environment(vec3 d)
     return matc_sample4(matc_env_image, u, v, true, true).rgb;
 }
 
-
 // Ambient light at normal n: the environment's cosine-weighted mean over the
 // hemisphere (exact for uniform and sky; precomputed for an image).
 vec3 matc_irradiance(vec3 n, float f)
@@ -247,71 +234,12 @@ vec3 matc_irradiance(vec3 n, float f)
     return matc_env_irradiance;
 }
 
-
-// The view direction e mirrored about n.
-vec3 matc_reflect(vec3 n, vec3 e)
-{
-    MATC_PRECISE float ne = matc_dot(n, e);
-    MATC_PRECISE vec3 r = 2.0 * ne * n - e;
-    return r;
-}
-
-// The view direction e refracted into the surface (eta = 1 / refraction index);
-// mirrored instead on total internal reflection.
-vec3 matc_refract(vec3 n, vec3 e, float eta)
-{
-    MATC_PRECISE float cosi = matc_dot(n, e);
-    MATC_PRECISE float k = 1.0 - eta * eta * (1.0 - cosi * cosi);
-    MATC_PRECISE float root = sqrt(matc_relu(k));
-    MATC_PRECISE vec3 t = -eta * e + (eta * cosi - root) * n;
-    MATC_PRECISE vec3 r = 2.0 * cosi * n - e;
-    return k < 0.0 ? r : t;
-}
-
-// Volume: "wrap" lighting per channel, max(0, (n.L + c) / (1 + c)) per light.
-vec3 matc_volume(vec3 p, vec3 n, vec3 wrap)
-{
-    MATC_PRECISE vec3 total = vec3(0.0);
-    for (int i = 0; i < matc_light_count && i < 8; i++) {
-        vec3 L;
-        float att;
-        matc_light_at(i, p, L, att);
-        MATC_PRECISE float c = matc_dot(n, L);
-        MATC_PRECISE vec3 w = matc_relu3((vec3(c) + wrap) / (1.0 + wrap));
-        total = total + matc_light_color[i] * w * att;
-    }
-    return total;
-}
-
-// Noise tables: matc/semantics/noise.py (Perlin's improved-noise permutation and gradients).
-const int matc_perm[256] = int[256](
-    151, 160, 137, 91, 90, 15, 131, 13, 201, 95, 96, 53, 194, 233, 7, 225,
-    140, 36, 103, 30, 69, 142, 8, 99, 37, 240, 21, 10, 23, 190, 6, 148,
-    247, 120, 234, 75, 0, 26, 197, 62, 94, 252, 219, 203, 117, 35, 11, 32,
-    57, 177, 33, 88, 237, 149, 56, 87, 174, 20, 125, 136, 171, 168, 68, 175,
-    74, 165, 71, 134, 139, 48, 27, 166, 77, 146, 158, 231, 83, 111, 229, 122,
-    60, 211, 133, 230, 220, 105, 92, 41, 55, 46, 245, 40, 244, 102, 143, 54,
-    65, 25, 63, 161, 1, 216, 80, 73, 209, 76, 132, 187, 208, 89, 18, 169,
-    200, 196, 135, 130, 116, 188, 159, 86, 164, 100, 109, 198, 173, 186, 3, 64,
-    52, 217, 226, 250, 124, 123, 5, 202, 38, 147, 118, 126, 255, 82, 85, 212,
-    207, 206, 59, 227, 47, 16, 58, 17, 182, 189, 28, 42, 223, 183, 170, 213,
-    119, 248, 152, 2, 44, 154, 163, 70, 221, 153, 101, 155, 167, 43, 172, 9,
-    129, 22, 39, 253, 19, 98, 108, 110, 79, 113, 224, 232, 178, 185, 112, 104,
-    218, 246, 97, 228, 251, 34, 242, 193, 238, 210, 144, 12, 191, 179, 162, 241,
-    81, 51, 145, 235, 249, 14, 239, 107, 49, 192, 214, 31, 181, 199, 106, 157,
-    184, 84, 204, 176, 115, 121, 50, 45, 127, 4, 150, 254, 138, 236, 205, 93,
-    222, 114, 67, 29, 24, 72, 243, 141, 128, 195, 78, 66, 215, 61, 156, 180);
-const int matc_grad[48] = int[48](
-    1, 1, 0, -1, 1, 0, 1, -1, 0, -1, -1, 0, 1, 0, 1, -1,
-    0, 1, 1, 0, -1, -1, 0, -1, 0, 1, 1, 0, -1, 1, 0, 1,
-    -1, 0, -1, -1, 1, 1, 0, 0, -1, 1, -1, 1, 0, 0, -1, -1);
-
 // fmod(x, 256), in (-256, 256), exactly, as noise.wrap: for a power of
 // two it is x - 256 * trunc(x / 256), every step exact (GLSL's mod() is not
 // fmod: it rounds, and its result has the sign of y).
 float matc_wrap(float x)
 {
-    MATC_PRECISE float r = x - 256.0 * trunc(x / 256.0);
+    MATC_PRECISE float r = x - matc_period * trunc(x / matc_period);
     return r;
 }
 
@@ -356,69 +284,361 @@ float matc_perlin(vec3 p)
     return clamp(n, -1.0, 1.0);
 }
 
-// Noise fragment type 0: NaN where a coordinate is not finite (no lattice cell).
-vec3 matc_noise0(vec3 p)
+// Cell noise in [0, 1], as noise.point: the value of the nearest jittered
+// feature point of the 27 cells around p's (ties: the first, z then y then x).
+float matc_point(vec3 p)
 {
-    if (any(isnan(p)) || any(isinf(p)))
-        return vec3(uintBitsToFloat(0x7fc00000u));
-    float n = matc_perlin(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
-    MATC_PRECISE float r = n * 0.5 + 0.5;
-    return vec3(r);
+    vec3 fl = floor(p);
+    ivec3 c = ivec3(fl) & 255;
+    MATC_PRECISE vec3 f = p - fl;
+    float best = uintBitsToFloat(0x7f800000u);
+    float value = 0.0;
+    for (int dk = -1; dk <= 1; dk++)
+        for (int dj = -1; dj <= 1; dj++)
+            for (int di = -1; di <= 1; di++) {
+                int h = matc_hash3(c.x + di, c.y + dj, c.z + dk);
+                MATC_PRECISE vec3 d = (vec3(float(di), float(dj), float(dk))
+                    + vec3(float(matc_perm[(h + matc_point_salt[0]) & 255]), float(matc_perm[(h + matc_point_salt[1]) & 255]),
+                           float(matc_perm[(h + matc_point_salt[2]) & 255])) * matc_point_jitter_scale) - f;
+                MATC_PRECISE float dd = d.x * d.x + d.y * d.y + d.z * d.z;
+                if (dd < best) {
+                    best = dd;
+                    value = float(matc_perm[(h + matc_point_salt[3]) & 255]) * matc_point_value_scale;
+                }
+            }
+    return clamp(value, 0.0, 1.0);
 }
 
-// Noise fragment type 1: NaN where a coordinate is not finite (no lattice cell).
-vec3 matc_noise1(vec3 p)
+// xp.noise: the lattice walks at p, wrapped onto their period; NaN where a
+// coordinate is not finite (there is no lattice cell).
+float matc_noise_perlin(vec3 p)
 {
     if (any(isnan(p)) || any(isinf(p)))
-        return vec3(uintBitsToFloat(0x7fc00000u));
-    float n = matc_perlin(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
-    MATC_PRECISE float r = n;
-    return vec3(r);
+        return uintBitsToFloat(0x7fc00000u);
+    return matc_perlin(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
+}
+
+float matc_noise_point(vec3 p)
+{
+    if (any(isnan(p)) || any(isinf(p)))
+        return uintBitsToFloat(0x7fc00000u);
+    return matc_point(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
 }
 
 vec3 matc_every_fragment_color_front(MatcSurface s)
 {
-    MATC_PRECISE vec3 t0 = matc_volume(s.position, s.normal, vec3(0.2, 0.4, 0.0));   // haze
-    MATC_PRECISE vec3 t1 = (1.0 - 0.2) * matc_environment(matc_reflect(s.normal, s.eye)) + 0.2 * matc_irradiance(s.normal, 0.2);
-    MATC_PRECISE vec3 t2 = matc_environment(matc_refract(s.normal, s.eye, 0.7518797));
-    MATC_PRECISE vec3 t3 = (t1 + t2);
-    MATC_PRECISE vec3 t4 = (1.0 - 0.1) * matc_environment(matc_refract(s.normal, s.eye, 1.25)) + 0.1 * matc_irradiance(-s.normal, 0.1);
-    MATC_PRECISE vec3 t5 = (t3 + t4);   // env
-    MATC_PRECISE vec3 t6 = (t0 + t5);
-    return t6;
+    MATC_PRECISE float s1 = 0.0;
+    MATC_PRECISE float s2 = 0.0;
+    MATC_PRECISE float s3 = 0.0;
+    for (int light4 = 0; light4 < matc_light_count && light4 < 8; light4++) {
+        bool b5 = matc_light_vector[light4].w == 0.0;
+        MATC_PRECISE float s6 = matc_light_vector[light4].x - s.position.x;
+        MATC_PRECISE float s7 = matc_light_vector[light4].y - s.position.y;
+        MATC_PRECISE float s8 = matc_light_vector[light4].z - s.position.z;
+        MATC_PRECISE float s9 = s6 * s6;
+        MATC_PRECISE float s10 = s7 * s7;
+        MATC_PRECISE float s11 = s9 + s10;
+        MATC_PRECISE float s12 = s8 * s8;
+        MATC_PRECISE float s13 = s11 + s12;
+        MATC_PRECISE float s14 = sqrt(s13);
+        MATC_PRECISE float s15 = matc_divide(1.0, s14);
+        bool b16 = s13 > 0.0;
+        MATC_PRECISE float s17 = s6 * s15;
+        MATC_PRECISE float s18 = b16 ? s17 : 0.0;
+        MATC_PRECISE float s19 = s7 * s15;
+        MATC_PRECISE float s20 = b16 ? s19 : 0.0;
+        MATC_PRECISE float s21 = s8 * s15;
+        MATC_PRECISE float s22 = b16 ? s21 : 0.0;
+        MATC_PRECISE float s23 = matc_divide(1.0, s13);
+        MATC_PRECISE float s24 = b16 ? s23 : 0.0;
+        MATC_PRECISE float s25 = b5 ? matc_light_vector[light4].x : s18;
+        MATC_PRECISE float s26 = b5 ? matc_light_vector[light4].y : s20;
+        MATC_PRECISE float s27 = b5 ? matc_light_vector[light4].z : s22;
+        MATC_PRECISE float s28 = b5 ? 1.0 : s24;
+        MATC_PRECISE float s29 = s.normal.x * s25;
+        MATC_PRECISE float s30 = s.normal.y * s26;
+        MATC_PRECISE float s31 = s29 + s30;
+        MATC_PRECISE float s32 = s.normal.z * s27;
+        MATC_PRECISE float s33 = s31 + s32;
+        MATC_PRECISE float s34 = s33 + 0.2;
+        MATC_PRECISE float s35 = matc_divide(s34, 1.2);
+        MATC_PRECISE float s36 = matc_relu(s35);
+        MATC_PRECISE float s37 = matc_light_color[light4].x * s36;
+        MATC_PRECISE float s38 = s37 * s28;
+        MATC_PRECISE float s39 = s33 + 0.4;
+        MATC_PRECISE float s40 = matc_divide(s39, 1.4);
+        MATC_PRECISE float s41 = matc_relu(s40);
+        MATC_PRECISE float s42 = matc_light_color[light4].y * s41;
+        MATC_PRECISE float s43 = s42 * s28;
+        MATC_PRECISE float s44 = s33 + 0.0;
+        MATC_PRECISE float s45 = matc_divide(s44, 1.0);
+        MATC_PRECISE float s46 = matc_relu(s45);
+        MATC_PRECISE float s47 = matc_light_color[light4].z * s46;
+        MATC_PRECISE float s48 = s47 * s28;
+        s1 = s1 + s38;
+        s2 = s2 + s43;
+        s3 = s3 + s48;
+    }
+    MATC_PRECISE vec3 t49 = vec3(s1, s2, s3);   // haze
+    MATC_PRECISE float s50 = s.normal.x * s.eye.x;
+    MATC_PRECISE float s51 = s.normal.y * s.eye.y;
+    MATC_PRECISE float s52 = s50 + s51;
+    MATC_PRECISE float s53 = s.normal.z * s.eye.z;
+    MATC_PRECISE float s54 = s52 + s53;
+    MATC_PRECISE float s55 = 2.0 * s54;
+    MATC_PRECISE float s56 = s55 * s.normal.x;
+    MATC_PRECISE float s57 = s56 - s.eye.x;
+    MATC_PRECISE float s58 = s55 * s.normal.y;
+    MATC_PRECISE float s59 = s58 - s.eye.y;
+    MATC_PRECISE float s60 = s55 * s.normal.z;
+    MATC_PRECISE float s61 = s60 - s.eye.z;
+    MATC_PRECISE vec3 v62 = matc_environment(vec3(s57, s59, s61));
+    MATC_PRECISE vec3 v63 = matc_irradiance(s.normal, 0.2);
+    MATC_PRECISE float s64 = 0.8 * v62.x;
+    MATC_PRECISE float s65 = 0.2 * v63.x;
+    MATC_PRECISE float s66 = s64 + s65;
+    MATC_PRECISE float s67 = 0.8 * v62.y;
+    MATC_PRECISE float s68 = 0.2 * v63.y;
+    MATC_PRECISE float s69 = s67 + s68;
+    MATC_PRECISE float s70 = 0.8 * v62.z;
+    MATC_PRECISE float s71 = 0.2 * v63.z;
+    MATC_PRECISE float s72 = s70 + s71;
+    MATC_PRECISE vec3 t73 = vec3(s66, s69, s72);
+    MATC_PRECISE float s74 = s54 * s54;
+    MATC_PRECISE float s75 = 1.0 - s74;
+    MATC_PRECISE float s76 = 0.56532305 * s75;
+    MATC_PRECISE float s77 = 1.0 - s76;
+    MATC_PRECISE float s78 = matc_relu(s77);
+    MATC_PRECISE float s79 = sqrt(s78);
+    MATC_PRECISE float s80 = -0.7518797 * s.eye.x;
+    MATC_PRECISE float s81 = 0.7518797 * s54;
+    MATC_PRECISE float s82 = s81 - s79;
+    MATC_PRECISE float s83 = s82 * s.normal.x;
+    MATC_PRECISE float s84 = s80 + s83;
+    MATC_PRECISE float s85 = -0.7518797 * s.eye.y;
+    MATC_PRECISE float s86 = s82 * s.normal.y;
+    MATC_PRECISE float s87 = s85 + s86;
+    MATC_PRECISE float s88 = -0.7518797 * s.eye.z;
+    MATC_PRECISE float s89 = s82 * s.normal.z;
+    MATC_PRECISE float s90 = s88 + s89;
+    bool b91 = s77 < 0.0;
+    MATC_PRECISE float s92 = b91 ? s57 : s84;
+    MATC_PRECISE float s93 = b91 ? s59 : s87;
+    MATC_PRECISE float s94 = b91 ? s61 : s90;
+    MATC_PRECISE vec3 v95 = matc_environment(vec3(s92, s93, s94));
+    MATC_PRECISE float s96 = -s.normal.x;
+    MATC_PRECISE float s97 = -s.normal.y;
+    MATC_PRECISE float s98 = -s.normal.z;
+    MATC_PRECISE float s99 = t73.x + v95.x;
+    MATC_PRECISE float s100 = t73.y + v95.y;
+    MATC_PRECISE float s101 = t73.z + v95.z;
+    MATC_PRECISE vec3 t102 = vec3(s99, s100, s101);
+    MATC_PRECISE float s103 = 1.5625 * s75;
+    MATC_PRECISE float s104 = 1.0 - s103;
+    MATC_PRECISE float s105 = matc_relu(s104);
+    MATC_PRECISE float s106 = sqrt(s105);
+    MATC_PRECISE float s107 = -1.25 * s.eye.x;
+    MATC_PRECISE float s108 = 1.25 * s54;
+    MATC_PRECISE float s109 = s108 - s106;
+    MATC_PRECISE float s110 = s109 * s.normal.x;
+    MATC_PRECISE float s111 = s107 + s110;
+    MATC_PRECISE float s112 = -1.25 * s.eye.y;
+    MATC_PRECISE float s113 = s109 * s.normal.y;
+    MATC_PRECISE float s114 = s112 + s113;
+    MATC_PRECISE float s115 = -1.25 * s.eye.z;
+    MATC_PRECISE float s116 = s109 * s.normal.z;
+    MATC_PRECISE float s117 = s115 + s116;
+    bool b118 = s104 < 0.0;
+    MATC_PRECISE float s119 = b118 ? s57 : s111;
+    MATC_PRECISE float s120 = b118 ? s59 : s114;
+    MATC_PRECISE float s121 = b118 ? s61 : s117;
+    MATC_PRECISE vec3 v122 = matc_environment(vec3(s119, s120, s121));
+    MATC_PRECISE vec3 v123 = matc_irradiance(vec3(s96, s97, s98), 0.1);
+    MATC_PRECISE float s124 = 0.9 * v122.x;
+    MATC_PRECISE float s125 = 0.1 * v123.x;
+    MATC_PRECISE float s126 = s124 + s125;
+    MATC_PRECISE float s127 = 0.9 * v122.y;
+    MATC_PRECISE float s128 = 0.1 * v123.y;
+    MATC_PRECISE float s129 = s127 + s128;
+    MATC_PRECISE float s130 = 0.9 * v122.z;
+    MATC_PRECISE float s131 = 0.1 * v123.z;
+    MATC_PRECISE float s132 = s130 + s131;
+    MATC_PRECISE vec3 t133 = vec3(s126, s129, s132);
+    MATC_PRECISE float s134 = t102.x + t133.x;
+    MATC_PRECISE float s135 = t102.y + t133.y;
+    MATC_PRECISE float s136 = t102.z + t133.z;
+    MATC_PRECISE vec3 t137 = vec3(s134, s135, s136);   // env
+    MATC_PRECISE float s138 = t49.x + t137.x;
+    MATC_PRECISE float s139 = t49.y + t137.y;
+    MATC_PRECISE float s140 = t49.z + t137.z;
+    MATC_PRECISE vec3 t141 = vec3(s138, s139, s140);
+    return t141;
 }
 
 vec3 matc_every_fragment_color_back(MatcSurface s)
 {
-    MATC_PRECISE vec3 t0 = vec3(0.0) + matc_direct(s.position, -s.normal, 0.0);
-    MATC_PRECISE vec3 t1 = vec3(0.0) + matc_irradiance(-s.normal, 0.0);
-    MATC_PRECISE vec3 t2 = (t0 + t1);
-    MATC_PRECISE vec3 t3 = vec3(0.0) + matc_direct(s.position, -s.normal, 1.0) + matc_irradiance(-s.normal, 1.0);
-    MATC_PRECISE vec3 t4 = (t2 + t3);   // backs
-    MATC_PRECISE vec3 t5 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
-    MATC_PRECISE vec3 t6 = (t5 * vec3(2.0));
-    MATC_PRECISE vec3 t7 = matc_sample(matc_bitmap_4, t6.x, t6.y, false, ivec3(0, 1, 2));   // tex
-    MATC_PRECISE vec3 t8 = matc_minimum(t7, vec3(0.5));
-    MATC_PRECISE vec3 t9 = (t4 * t8);
-    return t9;
+    MATC_PRECISE float s1 = -s.normal.x;
+    MATC_PRECISE float s2 = -s.normal.y;
+    MATC_PRECISE float s3 = -s.normal.z;
+    MATC_PRECISE float s4 = 0.0;
+    MATC_PRECISE float s5 = 0.0;
+    MATC_PRECISE float s6 = 0.0;
+    for (int light7 = 0; light7 < matc_light_count && light7 < 8; light7++) {
+        bool b8 = matc_light_vector[light7].w == 0.0;
+        MATC_PRECISE float s9 = matc_light_vector[light7].x - s.position.x;
+        MATC_PRECISE float s10 = matc_light_vector[light7].y - s.position.y;
+        MATC_PRECISE float s11 = matc_light_vector[light7].z - s.position.z;
+        MATC_PRECISE float s12 = s9 * s9;
+        MATC_PRECISE float s13 = s10 * s10;
+        MATC_PRECISE float s14 = s12 + s13;
+        MATC_PRECISE float s15 = s11 * s11;
+        MATC_PRECISE float s16 = s14 + s15;
+        MATC_PRECISE float s17 = sqrt(s16);
+        MATC_PRECISE float s18 = matc_divide(1.0, s17);
+        bool b19 = s16 > 0.0;
+        MATC_PRECISE float s20 = s9 * s18;
+        MATC_PRECISE float s21 = b19 ? s20 : 0.0;
+        MATC_PRECISE float s22 = s10 * s18;
+        MATC_PRECISE float s23 = b19 ? s22 : 0.0;
+        MATC_PRECISE float s24 = s11 * s18;
+        MATC_PRECISE float s25 = b19 ? s24 : 0.0;
+        MATC_PRECISE float s26 = matc_divide(1.0, s16);
+        MATC_PRECISE float s27 = b19 ? s26 : 0.0;
+        MATC_PRECISE float s28 = b8 ? matc_light_vector[light7].x : s21;
+        MATC_PRECISE float s29 = b8 ? matc_light_vector[light7].y : s23;
+        MATC_PRECISE float s30 = b8 ? matc_light_vector[light7].z : s25;
+        MATC_PRECISE float s31 = b8 ? 1.0 : s27;
+        MATC_PRECISE float s32 = s1 * s28;
+        MATC_PRECISE float s33 = s2 * s29;
+        MATC_PRECISE float s34 = s32 + s33;
+        MATC_PRECISE float s35 = s3 * s30;
+        MATC_PRECISE float s36 = s34 + s35;
+        MATC_PRECISE float s37 = matc_relu(s36);
+        MATC_PRECISE float s38 = 1.0 * s37;
+        MATC_PRECISE float s39 = 1.0 + s36;
+        MATC_PRECISE float s40 = 0.0 * s39;
+        MATC_PRECISE float s41 = s40 * 0.25;
+        MATC_PRECISE float s42 = s38 + s41;
+        MATC_PRECISE float s43 = s42 * s31;
+        MATC_PRECISE float s44 = matc_light_color[light7].x * s43;
+        MATC_PRECISE float s45 = matc_light_color[light7].y * s43;
+        MATC_PRECISE float s46 = matc_light_color[light7].z * s43;
+        s4 = s4 + s44;
+        s5 = s5 + s45;
+        s6 = s6 + s46;
+    }
+    MATC_PRECISE vec3 t47 = vec3(s4, s5, s6);
+    MATC_PRECISE vec3 v48 = matc_irradiance(vec3(s1, s2, s3), 0.0);
+    MATC_PRECISE float s49 = 0.0 + v48.x;
+    MATC_PRECISE float s50 = 0.0 + v48.y;
+    MATC_PRECISE float s51 = 0.0 + v48.z;
+    MATC_PRECISE vec3 t52 = vec3(s49, s50, s51);
+    MATC_PRECISE float s53 = t47.x + t52.x;
+    MATC_PRECISE float s54 = t47.y + t52.y;
+    MATC_PRECISE float s55 = t47.z + t52.z;
+    MATC_PRECISE vec3 t56 = vec3(s53, s54, s55);
+    MATC_PRECISE float s57 = 0.0;
+    MATC_PRECISE float s58 = 0.0;
+    MATC_PRECISE float s59 = 0.0;
+    for (int light60 = 0; light60 < matc_light_count && light60 < 8; light60++) {
+        bool b61 = matc_light_vector[light60].w == 0.0;
+        MATC_PRECISE float s62 = matc_light_vector[light60].x - s.position.x;
+        MATC_PRECISE float s63 = matc_light_vector[light60].y - s.position.y;
+        MATC_PRECISE float s64 = matc_light_vector[light60].z - s.position.z;
+        MATC_PRECISE float s65 = s62 * s62;
+        MATC_PRECISE float s66 = s63 * s63;
+        MATC_PRECISE float s67 = s65 + s66;
+        MATC_PRECISE float s68 = s64 * s64;
+        MATC_PRECISE float s69 = s67 + s68;
+        MATC_PRECISE float s70 = sqrt(s69);
+        MATC_PRECISE float s71 = matc_divide(1.0, s70);
+        bool b72 = s69 > 0.0;
+        MATC_PRECISE float s73 = s62 * s71;
+        MATC_PRECISE float s74 = b72 ? s73 : 0.0;
+        MATC_PRECISE float s75 = s63 * s71;
+        MATC_PRECISE float s76 = b72 ? s75 : 0.0;
+        MATC_PRECISE float s77 = s64 * s71;
+        MATC_PRECISE float s78 = b72 ? s77 : 0.0;
+        MATC_PRECISE float s79 = matc_divide(1.0, s69);
+        MATC_PRECISE float s80 = b72 ? s79 : 0.0;
+        MATC_PRECISE float s81 = b61 ? matc_light_vector[light60].x : s74;
+        MATC_PRECISE float s82 = b61 ? matc_light_vector[light60].y : s76;
+        MATC_PRECISE float s83 = b61 ? matc_light_vector[light60].z : s78;
+        MATC_PRECISE float s84 = b61 ? 1.0 : s80;
+        MATC_PRECISE float s85 = s1 * s81;
+        MATC_PRECISE float s86 = s2 * s82;
+        MATC_PRECISE float s87 = s85 + s86;
+        MATC_PRECISE float s88 = s3 * s83;
+        MATC_PRECISE float s89 = s87 + s88;
+        MATC_PRECISE float s90 = matc_relu(s89);
+        MATC_PRECISE float s91 = 0.0 * s90;
+        MATC_PRECISE float s92 = 1.0 + s89;
+        MATC_PRECISE float s93 = 1.0 * s92;
+        MATC_PRECISE float s94 = s93 * 0.25;
+        MATC_PRECISE float s95 = s91 + s94;
+        MATC_PRECISE float s96 = s95 * s84;
+        MATC_PRECISE float s97 = matc_light_color[light60].x * s96;
+        MATC_PRECISE float s98 = matc_light_color[light60].y * s96;
+        MATC_PRECISE float s99 = matc_light_color[light60].z * s96;
+        s57 = s57 + s97;
+        s58 = s58 + s98;
+        s59 = s59 + s99;
+    }
+    MATC_PRECISE vec3 v100 = matc_irradiance(vec3(s1, s2, s3), 1.0);
+    MATC_PRECISE float s101 = s57 + v100.x;
+    MATC_PRECISE float s102 = s58 + v100.y;
+    MATC_PRECISE float s103 = s59 + v100.z;
+    MATC_PRECISE vec3 t104 = vec3(s101, s102, s103);
+    MATC_PRECISE float s105 = t56.x + t104.x;
+    MATC_PRECISE float s106 = t56.y + t104.y;
+    MATC_PRECISE float s107 = t56.z + t104.z;
+    MATC_PRECISE vec3 t108 = vec3(s105, s106, s107);   // backs
+    MATC_PRECISE vec3 t109 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
+    MATC_PRECISE float s110 = t109.x * 2.0;
+    MATC_PRECISE float s111 = t109.y * 2.0;
+    MATC_PRECISE vec3 t112 = vec3(s110, s111, 0.0);
+    MATC_PRECISE vec3 v113 = matc_sample(matc_bitmap_4, t112.x, t112.y, false, ivec3(0, 1, 2));
+    MATC_PRECISE float s114 = matc_minimum(v113.x, 0.5);
+    MATC_PRECISE float s115 = matc_minimum(v113.y, 0.5);
+    MATC_PRECISE float s116 = matc_minimum(v113.z, 0.5);
+    MATC_PRECISE vec3 t117 = vec3(s114, s115, s116);
+    MATC_PRECISE float s118 = t108.x * t117.x;
+    MATC_PRECISE float s119 = t108.y * t117.y;
+    MATC_PRECISE float s120 = t108.z * t117.z;
+    MATC_PRECISE vec3 t121 = vec3(s118, s119, s120);
+    return t121;
 }
 
 vec3 matc_every_fragment_displacement_front(MatcSurface s)
 {
-    MATC_PRECISE vec3 t0 = vec3(s.layer_vertex.x, s.layer_vertex.y, s.layer_vertex.z);   // pos
-    MATC_PRECISE vec3 t1 = (t0 * vec3(3.0));
-    MATC_PRECISE vec3 t2 = matc_noise0(t1);   // n0
-    MATC_PRECISE vec3 t3 = matc_maximum(t2, vec3(0.25));
-    MATC_PRECISE vec3 t4 = (t3 * vec3(0.01));
-    return t4;
+    MATC_PRECISE float s1 = s.layer_vertex.x * 3.0;
+    MATC_PRECISE float s2 = s.layer_vertex.y * 3.0;
+    MATC_PRECISE float s3 = s.layer_vertex.z * 3.0;
+    MATC_PRECISE vec3 t4 = vec3(s1, s2, s3);
+    MATC_PRECISE float s5 = matc_noise_perlin(t4);
+    MATC_PRECISE float s6 = s5 * 0.5;
+    MATC_PRECISE float s7 = s6 + 0.5;
+    MATC_PRECISE vec3 t8 = vec3(s7, s7, s7);   // n0
+    MATC_PRECISE float s9 = matc_maximum(t8.x, 0.25);
+    MATC_PRECISE float s10 = matc_maximum(t8.y, 0.25);
+    MATC_PRECISE float s11 = matc_maximum(t8.z, 0.25);
+    MATC_PRECISE vec3 t12 = vec3(s9, s10, s11);
+    MATC_PRECISE float s13 = t12.x * 0.01;
+    MATC_PRECISE float s14 = t12.y * 0.01;
+    MATC_PRECISE float s15 = t12.z * 0.01;
+    MATC_PRECISE vec3 t16 = vec3(s13, s14, s15);
+    return t16;
 }
 
 vec3 matc_every_fragment_audio_front(MatcSurface s)
 {
-    MATC_PRECISE vec3 t0 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
-    MATC_PRECISE vec3 t1 = (t0 * vec3(5.0));
-    MATC_PRECISE vec3 t2 = matc_noise1(t1);   // n1
-    return t2;
+    MATC_PRECISE vec3 t1 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
+    MATC_PRECISE float s2 = t1.x * 5.0;
+    MATC_PRECISE float s3 = t1.y * 5.0;
+    MATC_PRECISE vec3 t4 = vec3(s2, s3, 0.0);
+    MATC_PRECISE float s5 = matc_noise_perlin(t4);
+    MATC_PRECISE vec3 t6 = vec3(s5, s5, s5);   // n1
+    return t6;
 }
 
 vec3 matc_every_fragment_audio_back(MatcSurface s)

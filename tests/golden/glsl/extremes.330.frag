@@ -18,11 +18,11 @@ struct MatcSurface
     vec3 layer_c;   // geometry layer 'c' (XYZ as is; a scalar layer in all three)
 };
 
-// Blender DIVIDE: IEEE 754 division.  Compilers fold a division by a constant
+// xp.div: IEEE 754 division.  Compilers fold a division by a constant
 // 0.0, or of one, to 0.0 (Mesa does, in precise code too); here x / 0 is a
 // signed infinity, 0 / x a signed zero, 0 / 0 and inf / inf NaN, and NaN
 // propagates.  Only finite, non-zero operands reach the driver's division.
-float matc_divide1(float a, float b)
+float matc_divide(float a, float b)
 {
     uint sign = (floatBitsToUint(a) ^ floatBitsToUint(b)) & 0x80000000u;
     if (isnan(a) || isnan(b) || (a == 0.0 && b == 0.0) || (isinf(a) && isinf(b)))
@@ -34,24 +34,29 @@ float matc_divide1(float a, float b)
     MATC_PRECISE float q = a / b;
     return q;
 }
-vec3 matc_divide(vec3 a, vec3 b)
-{
-    return vec3(matc_divide1(a.x, b.x), matc_divide1(a.y, b.y), matc_divide1(a.z, b.z));
-}
 
 vec3 matc_extremes_color_front(MatcSurface s)
 {
-    MATC_PRECISE vec3 t0 = vec3(s.layer_a.x, s.layer_b.y, s.layer_c.z);   // g
-    MATC_PRECISE vec3 t1 = (t0 * vec3(uintBitsToFloat(0x7fc00000u), uintBitsToFloat(0x7f800000u), uintBitsToFloat(0xff800000u)));
-    MATC_PRECISE vec3 t2 = (t1 + vec3(uintBitsToFloat(0x80000000u), uintBitsToFloat(0x00000001u), 3.4028235e38));
-    return t2;
+    MATC_PRECISE vec3 t1 = vec3(s.layer_a.x, s.layer_b.y, s.layer_c.z);   // g
+    MATC_PRECISE float s2 = t1.x * uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE float s3 = t1.y * uintBitsToFloat(0x7f800000u);
+    MATC_PRECISE float s4 = t1.z * uintBitsToFloat(0xff800000u);
+    MATC_PRECISE vec3 t5 = vec3(s2, s3, s4);
+    MATC_PRECISE float s6 = t5.x + uintBitsToFloat(0x80000000u);
+    MATC_PRECISE float s7 = t5.y + uintBitsToFloat(0x00000001u);
+    MATC_PRECISE float s8 = t5.z + 3.4028235e38;
+    MATC_PRECISE vec3 t9 = vec3(s6, s7, s8);
+    return t9;
 }
 
 vec3 matc_extremes_color_back(MatcSurface s)
 {
-    MATC_PRECISE vec3 t0 = vec3(s.layer_a.x, s.layer_b.y, s.layer_c.z);   // g
-    MATC_PRECISE vec3 t1 = matc_divide(t0, vec3(0.0, uintBitsToFloat(0x80000000u), uintBitsToFloat(0x7f800000u)));
-    return t1;
+    MATC_PRECISE vec3 t1 = vec3(s.layer_a.x, s.layer_b.y, s.layer_c.z);   // g
+    MATC_PRECISE float s2 = matc_divide(t1.x, 0.0);
+    MATC_PRECISE float s3 = matc_divide(t1.y, uintBitsToFloat(0x80000000u));
+    MATC_PRECISE float s4 = matc_divide(t1.z, uintBitsToFloat(0x7f800000u));
+    MATC_PRECISE vec3 t5 = vec3(s2, s3, s4);
+    return t5;
 }
 
 in vec3 matc_in_position;

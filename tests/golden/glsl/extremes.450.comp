@@ -20,10 +20,16 @@ struct MatcSurface
 
 vec3 matc_extremes_color_front(MatcSurface s)
 {
-    MATC_PRECISE vec3 t0 = vec3(s.layer_a.x, s.layer_b.y, s.layer_c.z);   // g
-    MATC_PRECISE vec3 t1 = (t0 * vec3(uintBitsToFloat(0x7fc00000u), uintBitsToFloat(0x7f800000u), uintBitsToFloat(0xff800000u)));
-    MATC_PRECISE vec3 t2 = (t1 + vec3(uintBitsToFloat(0x80000000u), uintBitsToFloat(0x00000001u), 3.4028235e38));
-    return t2;
+    MATC_PRECISE vec3 t1 = vec3(s.layer_a.x, s.layer_b.y, s.layer_c.z);   // g
+    MATC_PRECISE float s2 = t1.x * uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE float s3 = t1.y * uintBitsToFloat(0x7f800000u);
+    MATC_PRECISE float s4 = t1.z * uintBitsToFloat(0xff800000u);
+    MATC_PRECISE vec3 t5 = vec3(s2, s3, s4);
+    MATC_PRECISE float s6 = t5.x + uintBitsToFloat(0x80000000u);
+    MATC_PRECISE float s7 = t5.y + uintBitsToFloat(0x00000001u);
+    MATC_PRECISE float s8 = t5.z + 3.4028235e38;
+    MATC_PRECISE vec3 t9 = vec3(s6, s7, s8);
+    return t9;
 }
 
 layout(local_size_x = 8, local_size_y = 8) in;

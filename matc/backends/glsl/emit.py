@@ -1,0 +1,114 @@
+"""One GLSL function per output side: the fragments it needs, in dependency
+order, each computed by its meaning (matc.semantics.table) in the recording
+namespace, each fragment's value one ``MATC_PRECISE vec3`` local.
+
+A fragment whose value the folder knows (a constant subgraph, at -O0 too) is
+that value, float64 rounded once to a float32 literal, exactly as the
+evaluator takes it: -O0 and -O1 give the same shader values.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple, Optional
+
+from matc.backends.glsl.names import function_name
+from matc.backends.glsl.record import Recorder
+from matc.backends.glsl.scene import Needs
+from matc.diagnostics import MatcError, diag
+from matc.ir.fragments import Material, Output, Program
+from matc.passes.fold import known_constants
+from matc.semantics.table import read_fields, value
+
+
+class SideFunction(NamedTuple):
+    material: str
+    label: str
+    side: str
+    name: str
+    same_as: Optional[str]      # the front's function when back links the same fragment
+
+
+def order(material: Material, root: int, context) -> list[int]:
+    """Fragments ``root`` needs, each after its inputs (iterative DFS: graphs
+    can be deeper than Python's recursion limit)."""
+    out, state = [], {}
+    stack = [(root, False)]
+    while stack:
+        i, done = stack.pop()
+        if done:
+            if state.get(i) != 2:
+                state[i] = 2
+                out.append(i)
+            continue
+        if state.get(i) == 2:
+            continue
+        frag = material.fragments.get(i)
+        # The pipeline's checks make these impossible; an API caller gets a
+        # diagnostic, not a traceback.
+        if frag is None:
+            raise MatcError([diag("E206", f"link to fragment {i}, which does not exist")])
+        if isinstance(frag, Output):
+            raise MatcError([diag("E211", "a link to an output fragment", frag.span)])
+        state[i] = 1
+        stack.append((i, True))
+        links = (getattr(frag, n) for n in read_fields(frag, i, context))
+        for r in reversed([r for r in links if r is not None]):
+            if state.get(r) == 1:
+                raise MatcError([diag("E300", f"fragment {r} depends on itself", material.fragments[r].span)])
+            if not state.get(r):
+                stack.append((r, False))
+    return out
+
+
+def side_body(material: Material, root: int, needs: Needs, context) -> str:
+    """The statements of the function computing ``root``, ending in its return."""
+    rec = Recorder(needs, context)
+    consts = known_constants(material)
+    vals: dict[int, tuple] = {}
+    for i in order(material, root, context):
+        if i in consts:
+            vals[i] = tuple(rec.lit(c) for c in consts[i])
+            continue
+        frag = material.fragments[i]
+        vals[i] = rec.fragment_local(value(rec, frag, vals.__getitem__, i, context), frag.name or "")
+    result = vals[root]
+    return "\n".join(rec.lines + [f"    return {rec.triple_text(result)};"])
+
+
+def _last_outputs(material: Material) -> list[tuple[int, Output]]:
+    """One output per label, the last (renderers use only the last), in the
+    order of their last appearance."""
+    last: dict[str, tuple[int, Output]] = {}
+    for i, o in material.outputs():
+        last.pop(o.label, None)
+        last[o.label] = (i, o)
+    return list(last.values())
+
+
+def sides(program: Program):
+    """(material, label, side, root, same_as_front) for every linked output side."""
+    for m in program.materials:
+        for _, o in _last_outputs(m):
+            if o.front is not None:
+                yield m, o.label, "front", o.front, False
+            if o.back is not None:
+                yield m, o.label, "back", o.back, o.back == o.front
+
+
+def side_functions(program: Program, context, keep=None):
+    """([(SideFunction, code)], Needs) for every side (or those ``keep`` names)."""
+    needs = Needs()
+    out = []
+    for m, label, side, root, same in sides(program):
+        name = function_name(m.name, label, side)
+        if keep is not None and name not in keep:
+            continue
+        if same:
+            front = function_name(m.name, label, "front")
+            sf = SideFunction(m.name, label, side, name, front)
+            code = f"vec3 {name}(MatcSurface s)\n{{\n    return {front}(s);\n}}\n"
+        else:
+            body = side_body(m, root, needs, context)
+            sf = SideFunction(m.name, label, side, name, None)
+            code = f"vec3 {name}(MatcSurface s)\n{{\n{body}\n}}\n"
+        out.append((sf, code))
+    return out, needs

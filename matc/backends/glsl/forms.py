@@ -1,0 +1,381 @@
+"""The four shader forms' scaffolding: ``functions`` (every output side, to
+paste into an engine's shader), ``fragment`` (a complete fragment shader),
+``compute`` (a complete compute shader baking one output side into an image)
+and ``points`` (a compute shader over a buffer of surfaces); the documented
+interface (``MatcSurface`` and the scene uniforms), also as JSON, and its
+schema.  See matc-glsl(7)."""
+from __future__ import annotations
+
+import json
+from typing import NamedTuple, Optional
+
+from matc.backends.glsl.emit import side_functions, sides
+from matc.backends.glsl.library import helpers
+from matc.backends.glsl.literals import const_value, vec3_literal
+from matc.backends.glsl.names import comment_text, function_name, layer_field
+from matc.backends.glsl.scene import Needs, usage_error
+from matc.diagnostics import MatcError, diag
+from matc.ir.fragments import Program
+
+VERSIONS = ("330", "450")
+FORMS = ("functions", "fragment", "compute", "points")
+INTERFACE_VERSION = 1
+#: compute shaders need GLSL 4.30 (glslang refuses them before 4.20 even with extensions)
+COMPUTE_MIN_VERSION = 430
+LOCAL_SIZE = (8, 8)
+
+
+
+class GlslResult(NamedTuple):
+    source: str
+    interface: dict
+
+
+#: MatcSurface's fixed members, always present (so an engine's binding code does
+#: not change with the material), then one vec3 per geometry layer read.
+SURFACE_MEMBERS = (
+    ("position", "vec3", "surface position (the evaluator's points['position'])"),
+    ("normal", "vec3", "unit shading normal of the side being shaded (flipped on back faces)"),
+    ("eye", "vec3", "unit vector from the point towards the viewer"),
+    ("view", "vec3", "the shading normal in eye space, (0, 0, 1) facing the camera: the view fragment"),
+)
+
+
+def _scene(context):
+    """The context the uniforms' defaults come from (matc.runtime.context, numpy-free)."""
+    if context is None:
+        from matc.runtime.context import BakeContext
+        context = BakeContext()
+    return context
+
+
+def _surface_members(needs: Needs) -> list[tuple[str, str, str]]:
+    members = list(SURFACE_MEMBERS)
+    for layer in needs.layers:
+        members.append((layer_field(layer), "vec3",
+                        f"geometry layer '{comment_text(layer)}' (XYZ as is; a scalar layer in all three)"))
+    return members
+
+
+def _precise_define(version: str) -> str:
+    if int(version) >= 400:
+        return "#ifndef MATC_PRECISE\n#define MATC_PRECISE precise\n#endif\n"
+    # GLSL 3.30 has no 'precise' (and glslang rejects it from ARB_gpu_shader5 there):
+    # see matc-glsl(7) on fused multiply-adds.
+    return "#ifndef MATC_PRECISE\n#define MATC_PRECISE\n#endif\n"
+
+
+def _chosen_sides(program: Program, form: str, material, output, side) -> tuple[str, list[str]]:
+    """(material, function names) of a complete shader: the asked side, or for
+    the fragment form both sides of the output (whichever it links)."""
+    have = [(m.name, label, sd, same) for m, label, sd, _, same in sides(program)
+            if (material is None or m.name == material) and label == output]
+    names = [n for n, _, sd, _ in have if sd == side or form == "fragment"]
+    if not names:
+        what = f"material '{material}'" if material else "the program"
+        which = "a linked side" if form == "fragment" else f"a {side} side"
+        raise usage_error(f"{what} has no {output!r} output with {which} to build a complete "
+                     f"{form} shader from")
+    mat = names[0]
+    keep = []
+    for n, label, sd, same in have:
+        if n == mat and (sd == side or form == "fragment"):
+            keep.append(function_name(n, label, sd))
+            if same:
+                keep.append(function_name(n, label, "front"))
+    return mat, keep
+
+
+def emit_glsl(program: Program, *, version: str = "450", form: str = "functions",
+              material: Optional[str] = None, output: str = "color", side: str = "front",
+              alternative: Optional[str] = None, source_name: Optional[str] = None,
+              context=None) -> GlslResult:
+    """GLSL for ``program``.  ``form``: ``functions`` (every output side of every
+    material), ``fragment`` (a complete fragment shader drawing ``material``'s
+    ``output``, front and back faces chosen by gl_FrontFacing), ``compute`` (a
+    complete compute shader baking ``material``'s ``output``/``side`` into an
+    rgba32f image) or ``points`` (a compute shader over a buffer of surfaces);
+    the last two need GLSL 4.30.  ``material`` defaults to the first that has
+    the output.  ``context`` (a matc.runtime.context.BakeContext, default the default
+    one) gives the uniforms' initial values, the compute form's layer sources
+    and which path each alternative takes; ``alternative`` ("a" or "b")
+    overrides its choice for every alternative.  Raises MatcError (E901) for
+    requests that cannot be met, E700 for a layer the compute form's context
+    lacks."""
+    if version not in VERSIONS:
+        raise usage_error(f"GLSL version {version} is not supported (use one of {', '.join(VERSIONS)})")
+    if form not in FORMS:
+        raise usage_error(f"GLSL form {form!r} is not one of {', '.join(FORMS)}")
+    if form in ("compute", "points") and int(version) < COMPUTE_MIN_VERSION:
+        raise usage_error(f"compute shaders need GLSL {COMPUTE_MIN_VERSION} or later; use "
+                     f"--glsl-version 450, or --glsl-form fragment with {version}")
+    if side not in ("front", "back"):
+        raise usage_error(f"side {side!r} is neither front nor back")
+    if alternative not in (None, "a", "b"):
+        raise usage_error(f"alternative {alternative!r} is neither a nor b")
+    names = [m.name for m in program.materials]
+    if material is not None and material not in names:
+        raise usage_error(f"no material '{material}' (have: {', '.join(names) or 'none'})")
+    context = _scene(context)
+    if alternative is not None:
+        context = context.replace(alternative=alternative)
+    keep, target = None, None
+    if form != "functions":
+        target, keep = _chosen_sides(program, form, material, output, side)
+        # The first material of that name: a JSON or byte-stream input may hold
+        # several of one name, and a complete shader draws one.
+        program = Program(tuple(m for m in program.materials if m.name == target)[:1], program.source)
+    functions, needs = side_functions(program, context, keep)
+    return _assemble(version, form, functions, needs, output, side, source_name, context)
+
+
+# --------------------------------------------------------------------------- assembly
+
+_FRAG_OUT = "matc_frag_color"
+_IMAGE = "matc_image"
+
+
+def _struct(members) -> str:
+    width = max(len(f"    {t} {n};") for n, t, _ in members)
+    lines = [f"    {t} {n};".ljust(width) + f"  // {what}" for n, t, what in members]
+    return "struct MatcSurface\n{\n" + "\n".join(lines) + "\n};\n"
+
+
+def _fragment_main(version, members, functions, output):
+    loc = int(version) >= 410       # explicit input locations: GLSL 4.10 (separate shader objects)
+    decls, inputs, assigns = [], [], []
+    for k, (n, t, _) in enumerate(members):
+        var = f"matc_in_{n}"
+        decls.append((f"layout(location = {k}) " if loc else "") + f"in {t} {var};")
+        inputs.append({"name": var, "type": t, "member": n, "location": k if loc else None})
+        if n in ("normal", "view"):
+            # the side being shaded: a back face is shaded with the flipped normal
+            assigns.append(f"    s.{n} = gl_FrontFacing ? {var} : -{var};")
+        else:
+            assigns.append(f"    s.{n} = {var};")
+    by_side = {sf.side: sf.name for sf, _ in functions if sf.label == output}
+    body = ["void main()", "{", "    MatcSurface s;", *assigns]
+    def draw(side):
+        return f"{_FRAG_OUT} = vec4({by_side[side]}(s), 1.0);"
+    if len(by_side) == 2:
+        body += ["    if (gl_FrontFacing)", f"        {draw('front')}", "    else", f"        {draw('back')}"]
+    else:
+        (side,) = by_side
+        body += [f"    if ({'!' if side == 'front' else ''}gl_FrontFacing)",
+                 "        discard;   // the side the output does not link is invisible",
+                 f"    {draw(side)}"]
+    body.append("}")
+    src = "\n".join(decls) + f"\nlayout(location = 0) out vec4 {_FRAG_OUT};\n\n" + "\n".join(body) + "\n"
+    info = {"inputs": inputs, "output": {"name": _FRAG_OUT, "type": "vec4", "location": 0},
+            "draws": by_side}
+    return src, info
+
+
+def _points_main(members, functions):
+    """Compute shader over a buffer of surfaces: the evaluator's contract (values
+    at given points), used by matc.runtime.gl_engine and usable by any engine."""
+    floats = [(n, 3 if t == "vec3" else 1) for n, t, _ in members]
+    stride = sum(k for _, k in floats)
+    reads, off = [], 0
+    for n, k in floats:
+        if k == 3:
+            reads.append(f"    s.{n} = vec3(matc_points[b + {off}], matc_points[b + {off + 1}], "
+                         f"matc_points[b + {off + 2}]);")
+        else:
+            reads.append(f"    s.{n} = matc_points[b + {off}];")
+        off += k
+    (sf, _), = functions
+    src = f"""layout(local_size_x = 64) in;
+layout(std430, binding = 0) readonly buffer MatcPoints {{ float matc_points[]; }};
+layout(std430, binding = 1) writeonly buffer MatcValues {{ float matc_values[]; }};
+uniform uint matc_count;
+
+void main()
+{{
+    uint i = gl_GlobalInvocationID.x;
+    if (i >= matc_count)
+        return;
+    uint b = i * {stride}u;
+    MatcSurface s;
+{chr(10).join(reads)}
+    vec3 v = {sf.name}(s);
+    matc_values[3u * i] = v.x;
+    matc_values[3u * i + 1u] = v.y;
+    matc_values[3u * i + 2u] = v.z;
+}}
+"""
+    info = {"local_size": [64, 1, 1], "points": {"binding": 0, "stride_floats": stride,
+                                                  "layout": [{"member": n, "floats": k} for n, k in floats]},
+            "values": {"binding": 1, "floats_per_point": 3}, "count_uniform": "matc_count",
+            "function": sf.name}
+    return src, info
+
+
+def _layer_expr(source, layer: str) -> str:
+    """GLSL for a bake-context layer source (context.POINT_LAYERS or constants)."""
+    if isinstance(source, tuple):
+        return vec3_literal(source * 3 if len(source) == 1 else source)
+    return {"u": "vec3(u)", "v": "vec3(v)", "x": "vec3(s.position.x)", "y": "vec3(s.position.y)",
+            "z": "vec3(s.position.z)", "position": "s.position", "normal": "s.normal"}[source]
+
+
+def bake_directions(context, side: str):
+    """(normal, eye, view) of the bake plane, as evaluate.plane_points computes
+    them (float64, then float32 in the shader): on the back side the plane is
+    seen from behind, so normal and eye are flipped."""
+    from matc.runtime.context import eye_frame, normalize
+    normal = normalize(context.normal, "normal")
+    eye = normalize(context.view, "view direction")
+    if side == "back":
+        normal = tuple(-c for c in normal)
+        eye = tuple(-c for c in eye)
+    axes = eye_frame(eye, context.up)
+    view = tuple(sum(normal[i] * axis[i] for i in range(3)) for axis in axes)
+    return normal, eye, view
+
+
+def _compute_main(members, functions, needs, context, side):
+    """Compute shader baking one side into an image over the bake plane of
+    evaluate.plane_points (pixel (x, y) of W x H: u = (x + 0.5)/W, v = 1 - (y +
+    0.5)/H, position (u, v, 0)), one sample per pixel; layers come from the
+    context's layer sources, normal, eye and view are uniforms."""
+    (sf, _), = functions
+    sets = []
+    for layer in needs.layers:
+        src = context.layers.get(layer)
+        if src is None:
+            raise MatcError([diag("E700", f"the material reads geometry layer '{layer}', which the bake "
+                                          f"context lacks; give it a source in a scene file (--scene), "
+                                          f"e.g. \"layers\": {{\"{layer}\": \"u\"}}")])
+        sets.append(f"    s.{layer_field(layer)} = {_layer_expr(src, layer)};")
+    normal, eye, view = bake_directions(context, side)
+    lx, ly = LOCAL_SIZE
+    uniforms = [("matc_bake_normal", normal), ("matc_bake_eye", eye), ("matc_bake_view", view)]
+    decls = "".join(f"uniform vec3 {n} = {const_value('vec3', v)};\n" for n, v in uniforms)
+    src = f"""layout(local_size_x = {lx}, local_size_y = {ly}) in;
+layout(rgba32f, binding = 0) uniform writeonly image2D {_IMAGE};
+{decls}
+// The bake plane of evaluate.plane_points; row 0 of the image is the top (v near 1).
+MatcSurface matc_bake_surface(ivec2 p, ivec2 size)
+{{
+    MATC_PRECISE float u = (float(p.x) + 0.5) / float(size.x);
+    MATC_PRECISE float v = (float(size.y - p.y) - 0.5) / float(size.y);
+    MatcSurface s;
+    s.position = vec3(u, v, 0.0);
+    s.normal = matc_bake_normal;
+    s.eye = matc_bake_eye;
+    s.view = matc_bake_view;
+{chr(10).join(sets)}
+    return s;
+}}
+
+void main()
+{{
+    ivec2 p = ivec2(gl_GlobalInvocationID.xy);
+    ivec2 size = imageSize({_IMAGE});
+    if (p.x >= size.x || p.y >= size.y)
+        return;
+    imageStore({_IMAGE}, p, vec4({sf.name}(matc_bake_surface(p, size)), 1.0));
+}}
+"""
+    info = {"local_size": [lx, ly, 1], "image": {"name": _IMAGE, "format": "rgba32f", "binding": 0,
+                                                  "row0": "top"},
+            "uniforms": [{"name": n, "type": "vec3", "value": list(v)} for n, v in uniforms],
+            "side": side, "function": sf.name}
+    return src, info
+
+
+def _assemble(version, form, functions, needs, output, side, source_name, context) -> GlslResult:
+    from matc import __version__
+    members = _surface_members(needs)
+    parts = []
+    complete = form != "functions"
+    if complete:
+        parts.append(f"#version {version} core\n")
+    # Only the base name, as printable ASCII: the header does not depend on where
+    # the input lies, and no file name can break the comment or the shader.
+    base = comment_text(source_name.replace("\\", "/").rsplit("/", 1)[-1]) if source_name else ""
+    src_note = f" from {base}" if base else ""
+    parts.append(f"// Generated by matc {__version__}{src_note}: GLSL {version} core, form {form}.\n"
+                 "// Interface: matc-glsl(7); as JSON: matc compile --target glsl --interface-out.\n")
+    parts.append(_precise_define(version))
+    parts.append(_struct(members))
+    if needs.uniforms:
+        parts.append("".join(u["declaration"] + "\n" for u in needs.uniforms.values()))
+    for name, helper in helpers().items():     # fixed order: deterministic output
+        if name in needs.helpers:
+            parts.append(helper.code)
+    for sf, code in functions:
+        parts.append(code)
+    interface = {
+        "matc_glsl_interface": INTERFACE_VERSION,
+        "glsl_version": f"{version} core",
+        "form": form,
+        "alternative": context.alternative,
+        "precise_macro": "MATC_PRECISE",
+        "surface": {"struct": "MatcSurface",
+                    "members": [{"name": n, "type": t, "meaning": w} for n, t, w in members]},
+        "layers": [{"layer": layer, "member": layer_field(layer)} for layer in needs.layers],
+        "uniforms": [{k: v for k, v in u.items() if k != "declaration"} for u in needs.uniforms.values()],
+        "functions": [{"material": sf.material, "output": sf.label, "side": sf.side, "name": sf.name,
+                       "returns": "vec3", "same_as": sf.same_as} for sf, _ in functions],
+    }
+    if form == "fragment":
+        src, info = _fragment_main(version, members, functions, output)
+        parts.append(src)
+        interface["fragment"] = info
+    elif form == "points":
+        src, info = _points_main(members, [(sf, c) for sf, c in functions if sf.side == side])
+        parts.append(src)
+        interface["points"] = info
+    elif form == "compute":
+        src, info = _compute_main(members, [(sf, c) for sf, c in functions if sf.side == side], needs,
+                                  context, side)
+        parts.append(src)
+        interface["compute"] = info
+    return GlslResult("\n".join(parts), interface)
+
+
+#: JSON Schema (draft 2020-12) of the interface JSON, version INTERFACE_VERSION;
+#: matc-glsl(7) says what each key means.
+_NAME = {"type": "string", "pattern": "^[A-Za-z_][A-Za-z0-9_]*$"}
+INTERFACE_SCHEMA = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": "matc GLSL interface",
+    "type": "object",
+    "required": ["matc_glsl_interface", "glsl_version", "form", "alternative", "precise_macro",
+                 "surface", "layers", "uniforms", "functions"],
+    "properties": {
+        "matc_glsl_interface": {"const": INTERFACE_VERSION},
+        "glsl_version": {"enum": [f"{v} core" for v in VERSIONS]},
+        "form": {"enum": list(FORMS)},
+        "alternative": {"enum": ["a", "b"]},
+        "precise_macro": {"const": "MATC_PRECISE"},
+        "surface": {"type": "object", "required": ["struct", "members"], "properties": {
+            "struct": {"const": "MatcSurface"},
+            "members": {"type": "array", "minItems": 4, "items": {
+                "type": "object", "required": ["name", "type", "meaning"],
+                "properties": {"name": _NAME, "type": {"enum": ["vec3"]}, "meaning": {"type": "string"}}}}}},
+        "layers": {"type": "array", "items": {"type": "object", "required": ["layer", "member"],
+                                              "properties": {"layer": {"type": "string"}, "member": _NAME}}},
+        "uniforms": {"type": "array", "items": {
+            "type": "object", "required": ["name", "type", "array", "meaning", "value"],
+            "properties": {"name": _NAME, "type": {"enum": ["int", "vec3", "vec4", "sampler2D"]},
+                           "array": {"type": ["integer", "null"]}, "meaning": {"type": "string"},
+                           "value": {"type": ["integer", "array", "null"]}}}},
+        "functions": {"type": "array", "items": {
+            "type": "object", "required": ["material", "output", "side", "name", "returns", "same_as"],
+            "properties": {"material": {"type": "string"}, "output": {"type": "string"},
+                           "side": {"enum": ["front", "back"]}, "name": _NAME, "returns": {"const": "vec3"},
+                           "same_as": {"anyOf": [_NAME, {"type": "null"}]}}}},
+        "fragment": {"type": "object", "required": ["inputs", "output", "draws"]},
+        "compute": {"type": "object", "required": ["local_size", "image", "uniforms", "side", "function"]},
+        "points": {"type": "object", "required": ["local_size", "points", "values", "count_uniform",
+                                                  "function"]},
+    },
+    "additionalProperties": False,
+}
+
+def interface_json(result: GlslResult) -> str:
+    from matc.display import json_safe
+    return json_safe(json.dumps(result.interface, indent=2, sort_keys=False)) + "\n"

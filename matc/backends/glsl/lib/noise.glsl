@@ -1,0 +1,14 @@
+// needs: noise_tables
+// fmod(x, 256), in (-256, 256), exactly, as noise.wrap: for a power of
+// two it is x - 256 * trunc(x / 256), every step exact (GLSL's mod() is not
+// fmod: it rounds, and its result has the sign of y).
+float matc_wrap(float x)
+{
+    MATC_PRECISE float r = x - matc_period * trunc(x / matc_period);
+    return r;
+}
+
+int matc_hash3(int i, int j, int k)
+{
+    return matc_perm[(matc_perm[(matc_perm[i & 255] + j) & 255] + k) & 255];
+}

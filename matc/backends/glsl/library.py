@@ -1,0 +1,69 @@
+"""The GLSL library: the helper functions a shader may call, one file each in
+``lib/`` (package data, checked one by one by glslangValidator), plus the
+noise tables, which are written from matc.semantics.noise_tables.
+
+A file may start with ``// needs: a b``: the helpers it calls, which are
+emitted before it.  Helpers spell out what GLSL's built-ins leave open (``min``
+with NaN, the sign of zero) and what compilers fold wrongly (``x / 0.0``), and
+hold the scene's look-ups (bitmaps, the environment) and the lattice walks of
+noise: the parts of the namespace (matc.semantics.xp) that are not arithmetic.
+"""
+from __future__ import annotations
+
+from importlib import resources
+from typing import NamedTuple
+
+from matc.backends.glsl.literals import float_literal
+from matc.semantics import noise_tables as nt
+
+#: every helper, in emission order (each after those it needs)
+ORDER = ("noise_tables", "divide", "minimum", "maximum", "relu", "sample4", "sample", "trig",
+         "environment", "irradiance", "noise", "perlin", "point", "noise_at")
+
+
+class Helper(NamedTuple):
+    code: str
+    needs: tuple = ()
+
+
+def _int_array(name: str, values) -> str:
+    rows = [", ".join(str(v) for v in values[i:i + 16]) for i in range(0, len(values), 16)]
+    body = ",\n    ".join(rows)
+    return f"const int {name}[{len(values)}] = int[{len(values)}](\n    {body});\n"
+
+
+def noise_tables() -> str:
+    """The tables of matc.semantics.noise_tables as GLSL constants."""
+    assert nt.PERIOD == len(nt.PERM) == 256, "the GLSL noise masks with & 255"
+    salts = (*nt.POINT_JITTER_SALT, nt.POINT_VALUE_SALT)
+    return ("// Noise tables: matc.semantics.noise_tables (Perlin's improved-noise permutation and "
+            "gradients).\n"
+            + _int_array("matc_perm", nt.PERM)
+            + _int_array("matc_grad", [c for g in nt.GRADIENTS for c in g])
+            + f"const float matc_period = {float_literal(float(nt.PERIOD))};\n"
+            + f"const int matc_point_salt[4] = int[4]({', '.join(str(s) for s in salts)});\n"
+            + f"const float matc_point_jitter_scale = {float_literal(nt.POINT_JITTER_SCALE)};\n"
+            + f"const float matc_point_value_scale = {float_literal(nt.POINT_VALUE_SCALE)};\n")
+
+
+def library_file(name: str) -> str:
+    """The text of ``lib/<name>.glsl``."""
+    return resources.files("matc.backends.glsl").joinpath("lib", f"{name}.glsl").read_text("utf-8")
+
+
+def _parse(text: str) -> Helper:
+    first, _, rest = text.partition("\n")
+    if first.startswith("// needs:"):
+        return Helper(rest, tuple(first.split(":", 1)[1].split()))
+    return Helper(text)
+
+
+_HELPERS: dict[str, Helper] = {}
+
+
+def helpers() -> dict[str, Helper]:
+    """Every helper by name, in emission order (read on first use)."""
+    if not _HELPERS:
+        for name in ORDER:
+            _HELPERS[name] = Helper(noise_tables()) if name == "noise_tables" else _parse(library_file(name))
+    return _HELPERS

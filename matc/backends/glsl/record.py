@@ -1,0 +1,302 @@
+"""The recording namespace: matc.semantics' ``xp`` whose values are GLSL
+expressions.  Running a fragment's meaning with it records each operation as
+a node and prints it, in the order the meaning performs it, as one
+``MATC_PRECISE`` local (so the driver can neither fuse ``a*b + c`` nor
+reorder), so a float32 GPU performs the float32 evaluator's operations.
+
+Operations on literals only are done here, in float32 (each operation in
+float64 rounded once to float32 is the float32 result for + - * / and sqrt),
+as numpy does on float32 scalars.  The scene's primitives (lights,
+environment, bitmaps, noise) print calls of the library in ``lib/`` and
+declare the uniforms they read.
+"""
+from __future__ import annotations
+
+from matc.backends.glsl import scene
+from matc.backends.glsl.literals import float_literal, to_float32, vec3_literal
+from matc.backends.glsl.names import animation_uniform, bitmap_sampler, comment_text, layer_field
+from matc.semantics.lighting import point_light
+from matc.semantics.xp import SCALAR
+
+_PREFIX = {"float": "MATC_PRECISE float s", "int": "int i", "bool": "bool b"}
+
+
+class Expr:
+    """One recorded value: a GLSL name or literal of a kind (float, int, bool);
+    ``value`` is the Python number of a literal, else None."""
+    __slots__ = ("rec", "text", "kind", "value")
+    __hash__ = object.__hash__
+
+    def __init__(self, rec: "Recorder", text: str, kind: str, value=None):
+        self.rec, self.text, self.kind, self.value = rec, text, kind, value
+
+    def __bool__(self):
+        raise TypeError("a recorded GLSL value has no truth value: use xp.where")
+
+    def __add__(self, o):
+        return self.rec.binary("+", self, o)
+
+    def __radd__(self, o):
+        return self.rec.binary("+", o, self)
+
+    def __sub__(self, o):
+        return self.rec.binary("-", self, o)
+
+    def __rsub__(self, o):
+        return self.rec.binary("-", o, self)
+
+    def __mul__(self, o):
+        return self.rec.binary("*", self, o)
+
+    def __rmul__(self, o):
+        return self.rec.binary("*", o, self)
+
+    def __neg__(self):
+        if self.value is not None:
+            return self.rec.lit(-self.value, self.kind)
+        return self.rec.bind(f"-{self.text}", self.kind)
+
+    def __lt__(self, o):
+        return self.rec.binary("<", self, o)
+
+    def __le__(self, o):
+        return self.rec.binary("<=", self, o)
+
+    def __gt__(self, o):
+        return self.rec.binary(">", self, o)
+
+    def __ge__(self, o):
+        return self.rec.binary(">=", self, o)
+
+    def __eq__(self, o):
+        return self.rec.binary("==", self, o)
+
+
+_FOLD = {"+": lambda a, b: a + b, "-": lambda a, b: a - b, "*": lambda a, b: a * b,
+         "<": lambda a, b: a < b, "<=": lambda a, b: a <= b, ">": lambda a, b: a > b,
+         ">=": lambda a, b: a >= b, "==": lambda a, b: a == b}
+
+
+class Recorder:
+    """The ``xp`` namespace of one shader function: records into ``lines``."""
+
+    def __init__(self, needs: scene.Needs, context):
+        self.needs = needs
+        self.context = context
+        self.lines: list[str] = []
+        self.indent = "    "
+        self.n = 0
+        self.known: dict = {}           # (kind, text) -> the local holding it: one node per value
+
+    # -- nodes ---------------------------------------------------------------
+    def name(self, prefix: str) -> str:
+        self.n += 1
+        return f"{prefix}{self.n}"
+
+    def lit(self, x, kind: str = "float") -> Expr:
+        if kind == "bool" or isinstance(x, bool):
+            return Expr(self, "true" if x else "false", "bool", bool(x))
+        if kind == "int":
+            return Expr(self, str(int(x)), "int", int(x))
+        f = to_float32(float(x))
+        return Expr(self, float_literal(f), "float", f)
+
+    def leaf(self, text: str, kind: str = "float") -> Expr:
+        return Expr(self, text, kind)
+
+    def value(self, x, like: str = "float") -> Expr:
+        if isinstance(x, Expr):
+            return x
+        return self.lit(x, "int" if like == "int" and isinstance(x, int) else "float"
+                        if not isinstance(x, bool) else "bool")
+
+    def bind(self, text: str, kind: str, note: str = "") -> Expr:
+        """Print ``text`` as a new local of ``kind`` (or the local that already
+        holds it: every operation is pure); its name."""
+        got = self.known.get((kind, text))
+        if got is not None:
+            return got
+        name = self.name(_PREFIX[kind].rsplit(" ", 1)[1])
+        self.lines.append(f"{self.indent}{_PREFIX[kind].rsplit(' ', 1)[0]} {name} = {text};{note}")
+        got = self.known[kind, text] = Expr(self, name, kind)
+        return got
+
+    def vec3(self, text: str) -> tuple:
+        """Bind a vec3 expression (once); its three components."""
+        got = self.known.get(("vec3", text))
+        if got is None:
+            name = self.name("v")
+            self.lines.append(f"{self.indent}MATC_PRECISE vec3 {name} = {text};")
+            got = self.known["vec3", text] = tuple(self.leaf(f"{name}.{c}") for c in "xyz")
+        return got
+
+    def binary(self, op: str, a, b) -> Expr:
+        kind_hint = a.kind if isinstance(a, Expr) else b.kind
+        a, b = self.value(a, kind_hint), self.value(b, kind_hint)
+        kind = "bool" if op in ("<", "<=", ">", ">=", "==") else a.kind
+        if a.value is not None and b.value is not None:
+            return self.lit(_FOLD[op](a.value, b.value), kind)
+        return self.bind(f"{a.text} {op} {b.text}", kind)
+
+    def call(self, fn: str, *args, kind: str = "float", fold=None, helper: str = "") -> Expr:
+        """``fn(args)``, or ``fold`` of literal arguments; ``helper``: the library
+        file that defines ``fn``."""
+        args = [self.value(a) for a in args]
+        if fold is not None and all(a.value is not None for a in args):
+            return self.lit(fold(*(a.value for a in args)), kind)
+        if helper:
+            self.needs.helper(helper)
+        return self.bind(f"{fn}({', '.join(a.text for a in args)})", kind)
+
+    @staticmethod
+    def triple_text(t) -> str:
+        """GLSL for a triple: ``v`` itself when it is ``v.x, v.y, v.z``."""
+        if all(x.value is not None for x in t):
+            return vec3_literal([x.value for x in t])
+        texts = [x.text for x in t]
+        base = texts[0][:-2]
+        if texts == [f"{base}.x", f"{base}.y", f"{base}.z"] and base.replace(".", "").replace("_", "").isalnum():
+            return base
+        return f"vec3({', '.join(texts)})"
+
+    # -- arithmetic (matc.semantics.xp) ---------------------------------------
+    def const(self, x) -> Expr:
+        return self.lit(float(x))
+
+    def div(self, a, b):
+        return self.call("matc_divide", a, b, helper="divide", fold=SCALAR.div)
+
+    def minimum(self, a, b):
+        return self.call("matc_minimum", a, b, helper="minimum", fold=SCALAR.minimum)
+
+    def maximum(self, a, b):
+        return self.call("matc_maximum", a, b, helper="maximum", fold=SCALAR.maximum)
+
+    def relu(self, a):
+        return self.call("matc_relu", a, helper="relu", fold=SCALAR.relu)
+
+    def sqrt(self, a):
+        return self.call("sqrt", a, fold=SCALAR.sqrt)
+
+    def isnan(self, a):
+        return self.call("isnan", a, kind="bool", fold=SCALAR.isnan)
+
+    def where(self, cond, a, b):
+        if not isinstance(cond, Expr) or cond.value is not None:
+            return a if (cond if not isinstance(cond, Expr) else cond.value) else b
+        kind = a.kind if isinstance(a, Expr) else b.kind if isinstance(b, Expr) else \
+            "int" if isinstance(a, int) and isinstance(b, int) else "float"
+        a, b = self.value(a, kind), self.value(b, kind)
+        return self.bind(f"{cond.text} ? {a.text} : {b.text}", kind)
+
+    def segment(self, v, positions):
+        v = self.value(v)
+        pos = [self.lit(p) for p in positions]
+        if v.value is not None:
+            return self.lit(SCALAR.segment(v.value, [p.value for p in pos]), "int")
+        text = "-1"
+        for i in range(len(pos) - 2, -1, -1):
+            text = f"({pos[i].text} <= {v.text} && {v.text} < {pos[i + 1].text}) ? {i} : {text}"
+        return self.bind(text, "int")
+
+    def take(self, seq, i):
+        vals = [self.lit(x) for x in seq]
+        if not isinstance(i, Expr) or i.value is not None:
+            return vals[i if not isinstance(i, Expr) else i.value]
+        if len({v.text for v in vals}) == 1:
+            return vals[0]
+        text = vals[-1].text
+        for k in range(len(vals) - 2, -1, -1):
+            text = f"{i.text} == {k} ? {vals[k].text} : {text}"
+        return self.bind(text, "float")
+
+    # -- the scene -------------------------------------------------------------
+    def surface(self, name: str):
+        return tuple(self.leaf(f"s.{name}.{c}") for c in "xyz")
+
+    def layer(self, name: str, channel: int):
+        self.needs.layers.setdefault(name, None)
+        return self.leaf(f"s.{layer_field(name)}.{'xyz'[channel]}")
+
+    def sum_lights(self, lit):
+        """A loop over the light uniforms, ``lit``'s operations in its body."""
+        scene.light_uniforms(self.needs, self.context)
+        acc = []
+        for _ in range(3):          # assigned in the loop: never shared with another value
+            acc.append(self.leaf(self.name("s")))
+            self.lines.append(f"{self.indent}MATC_PRECISE float {acc[-1].text} = 0.0;")
+        i = self.name("light")
+        self.lines.append(f"{self.indent}for (int {i} = 0; {i} < matc_light_count && {i} < "
+                          f"{scene.MAX_LIGHTS}; {i}++) {{")
+        outer, self.indent = self.indent, self.indent + "    "
+        known = dict(self.known)        # the body's locals are out of scope after it
+        vec = tuple(self.leaf(f"matc_light_vector[{i}].{c}") for c in "xyz")
+        directional = self.leaf(f"matc_light_vector[{i}].w") == 0.0
+        towards, att = point_light(self, vec, self.surface("position"))
+        L = tuple(self.where(directional, vec[k], towards[k]) for k in range(3))
+        att = self.where(directional, 1.0, att)
+        term = lit(tuple(self.leaf(f"matc_light_color[{i}].{c}") for c in "xyz"), L, att)
+        for a, t in zip(acc, term):
+            self.lines.append(f"{self.indent}{a.text} = {a.text} + {self.value(t).text};")
+        self.indent, self.known = outer, known
+        self.lines.append(f"{self.indent}}}")
+        return tuple(acc)
+
+    def environment(self, d):
+        scene.environment_uniforms(self.needs, self.context, image=True)
+        self.needs.helper("environment")
+        return self.vec3(f"matc_environment({self.triple_text([self.value(x) for x in d])})")
+
+    def irradiance(self, n, falloff):
+        scene.environment_uniforms(self.needs, self.context, image=False)
+        self.needs.helper("irradiance")
+        args = f"{self.triple_text([self.value(x) for x in n])}, {self.value(falloff).text}"
+        return self.vec3(f"matc_irradiance({args})")
+
+    def texture(self, frag, u, v):
+        comps = []
+        for layer in (frag.layer_r, frag.layer_g, frag.layer_b):
+            if not layer:
+                comps.append(-1)
+                continue
+            c = scene.BITMAP_COMPONENTS.get(layer.lower())
+            if c is None:
+                raise scene.usage_error(
+                    f"texture of bitmap node {frag.bitmap} reads layer {layer!r}; the GLSL back-end reads "
+                    f"the layers {', '.join(sorted(scene.BITMAP_COMPONENTS))} of an RGBA bitmap")
+            comps.append(c)
+        name = scene.declare_uniform(
+            self.needs, bitmap_sampler(frag.bitmap), "sampler2D",
+            f"bitmap node {frag.bitmap}: RGBA (grey images as R = G = B), row 0 at the top, bound "
+            f"as stored; any filter and wrap mode (the shader fetches texels itself)")
+        self.needs.helper("sample")
+        self.needs.bitmaps.setdefault(frag.bitmap, None)
+        u, v = self.value(u), self.value(v)
+        sel = ", ".join(str(c) for c in comps)
+        return self.vec3(f"matc_sample({name}, {u.text}, {v.text}, {'true' if frag.filtered else 'false'}, "
+                         f"ivec3({sel}))")
+
+    def noise(self, base: str, x, y, z):
+        self.needs.helper("noise_at")
+        return self.bind(f"matc_noise_{base}({self.triple_text([self.value(c) for c in (x, y, z)])})",
+                         "float")
+
+    def animation(self, label: str):
+        name = scene.declare_uniform(self.needs, animation_uniform(label), "vec3",
+                                     f"the value of animation {label!r}",
+                                     tuple(float(c) for c in self.context.animation(label)))
+        return tuple(self.leaf(f"{name}.{c}") for c in "xyz")
+
+    # -- fragments -------------------------------------------------------------
+    def fragment_local(self, value, note: str) -> tuple:
+        """Bind one fragment's value as a vec3 local; literals stay literals
+        (and keep their value in the local's components), and a value that is
+        already one vec3 (the surface's view, a look-up) is not copied."""
+        value = tuple(self.value(c) for c in value)
+        text = self.triple_text(value)
+        if all(c.value is not None for c in value) or not text.startswith("vec3("):
+            return value
+        name = self.name("t")
+        comment = f"   // {comment_text(note)}" if note else ""
+        self.lines.append(f"{self.indent}MATC_PRECISE vec3 {name} = {text};{comment}")
+        return tuple(Expr(self, f"{name}.{a}", "float", c.value) for c, a in zip(value, "xyz"))

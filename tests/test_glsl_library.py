@@ -1,0 +1,84 @@
+"""The GLSL library files (matc/backends/glsl/lib/*.glsl), each checked on its
+own by glslangValidator, and the recording namespace that prints the
+semantics as GLSL."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from glsl_support import assert_glslang_ok
+from matc.backends.glsl import emit_glsl
+from matc.backends.glsl.library import ORDER, helpers
+from matc.backends.glsl.record import Recorder
+from matc.backends.glsl.scene import Needs
+from matc.compiler import compile_paths
+from matc.runtime.context import BakeContext
+
+LIB = Path(__file__).resolve().parent.parent / "matc" / "backends" / "glsl" / "lib"
+EVERY = Path(__file__).resolve().parent / "golden" / "glsl" / "every_fragment.mat"
+
+
+def _uniform_declarations() -> str:
+    """Every scene uniform a shader may declare (the library files read them)."""
+    src = emit_glsl(compile_paths([str(EVERY)]).program, alternative="b").source
+    src += emit_glsl(compile_paths([str(EVERY)]).program).source
+    return "\n".join(dict.fromkeys(line for line in src.splitlines() if line.startswith("uniform ")))
+
+
+def test_every_library_file_is_emitted_and_every_helper_has_a_file():
+    files = {p.stem for p in LIB.glob("*.glsl")}
+    assert files == set(ORDER) - {"noise_tables"}
+    for name, helper in helpers().items():
+        for need in helper.needs:                  # emitted before whatever calls it
+            assert ORDER.index(need) < ORDER.index(name), (name, need)
+
+
+def test_library_files_are_package_data():
+    text = (LIB.parent.parent.parent.parent / "pyproject.toml").read_text()
+    assert '"backends/glsl/lib/*.glsl"' in text
+
+
+@pytest.mark.parametrize("name", [n for n in ORDER if n != "noise_tables"])
+def test_library_file_compiles_alone(name):
+    """One file, after only the helpers it says it needs, in a fragment shader."""
+    need = Needs()
+    need.helper(name)
+    code = "".join(helpers()[n].code for n in ORDER if n in need.helpers)
+    src = ("#version 450 core\n#define MATC_PRECISE precise\n" + _uniform_declarations() + "\n" + code
+           + "out vec4 harness_color;\nvoid main()\n{\n    harness_color = vec4(0.0);\n}\n")
+    assert_glslang_ok(src, "frag")
+
+
+def _recorder():
+    return Recorder(Needs(), BakeContext())
+
+
+def test_recorder_folds_literals_in_float32():
+    rec = _recorder()
+    big = rec.const(16777216.0)
+    assert (big + 1.0).text == "16777216.0"        # float32: the 1 is lost, as numpy's float32
+    assert rec.div(rec.const(1.0), rec.const(0.0)).text == "uintBitsToFloat(0x7f800000u)"
+    assert rec.lines == []
+
+
+def test_recorder_prints_each_value_once():
+    rec = _recorder()
+    x = rec.leaf("s.view.x")
+    a, b = x * 2.0, x * 2.0
+    assert a is b and rec.lines == ["    MATC_PRECISE float s1 = s.view.x * 2.0;"]
+
+
+def test_recorded_values_refuse_python_branching():
+    x = _recorder().leaf("s.view.x")
+    with pytest.raises(TypeError):
+        bool(x > 0.0)
+
+
+def test_semantics_and_glsl_import_no_numpy():
+    code = ("import sys, matc.semantics.table, matc.backends.glsl\n"
+            "assert 'numpy' not in sys.modules, 'numpy'\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
