@@ -1,5 +1,5 @@
 """Run matc's GLSL on a real OpenGL driver: the compute-shader forms of
-backends/glsl.py on a headless moderngl context (EGL; Mesa llvmpipe on the
+matc.backends.glsl on a headless moderngl context (EGL; Mesa llvmpipe on the
 CPU here, a GPU where there is one).
 
 This is the ``gl`` bake engine and the test oracle for the GLSL back-end: the
