@@ -381,39 +381,39 @@ class _Evaluator(NoiseMath):
             total = tuple(total[i] + term[i] for i in range(3))
         return total
 
-    def environment(self, d):
-        """The environment seen along direction ``d`` (unit 3-tuple)."""
-        e = self.ctx.environment
-        if e.kind == "uniform":
-            return self.cvec(e.color)
-        if e.kind == "sky":
-            t = (self.c(1.0) + d[2]) * self.c(0.5)
-            return tuple(self.c(g) + (self.c(z) - self.c(g)) * t for z, g in zip(e.zenith, e.ground))
-        img = load_image(e.file or "")
-        one = self.c(1.0)
-        u = self.c(0.5) + np.arctan2(d[1], d[0]) * self.c(1.0 / (2.0 * math.pi))
-        v = self.c(0.5) + np.arcsin(np.clip(d[2], -one, one)) * self.c(1.0 / math.pi)
+    def by_environment(self, uniform, sky, image):
+        return {"uniform": uniform, "sky": sky, "image": image}[self.ctx.environment.kind]()
+
+    def env_color(self):
+        return self.cvec(self.ctx.environment.color)
+
+    def env_zenith(self):
+        return self.cvec(self.ctx.environment.zenith)
+
+    def env_ground(self):
+        return self.cvec(self.ctx.environment.ground)
+
+    def env_image(self, u, v):
+        img = load_image(self.ctx.environment.file or "")
         return self.sample(img, (0, 1, 2) if img.pixels.shape[2] >= 3 else (0, 0, 0), u, v, True,
                            clamp_v=True)
 
-    def irradiance(self, n, falloff):
-        """Ambient light at normal ``n``: the environment's cosine-weighted mean
-        over the hemisphere, normalised so a uniform environment gives its colour."""
-        e = self.ctx.environment
-        if e.kind == "uniform":
-            return self.cvec(e.color)
-        if e.kind == "sky":
-            # a linear-in-z environment has irradiance a + b * (2/3) n.z exactly; random
-            # normals (falloff) average n to n * (1 - f/2)
-            nz = n[2] * (self.c(1.0) - falloff * self.c(0.5))
-            t = (self.c(1.0) + nz * self.c(2.0 / 3.0)) * self.c(0.5)
-            return tuple(self.c(g) + (self.c(z) - self.c(g)) * t for z, g in zip(e.zenith, e.ground))
-        img = load_image(e.file or "")
+    def env_mean(self):
+        """The image's cosine-weighted mean, in float64, rounded once."""
+        img = load_image(self.ctx.environment.file or "")
         lat = (np.arange(img.height, dtype=np.float64) + 0.5) / img.height * math.pi - math.pi / 2
         w = np.cos(lat)[:, None]
         px = img.pixels.astype(np.float64)
         mean = [(px[..., min(c, px.shape[2] - 1)] * w).sum() / (w.sum() * img.width) for c in range(3)]
         return self.cvec(mean)
+
+    @staticmethod
+    def atan2(y, x):
+        return np.arctan2(y, x)
+
+    @staticmethod
+    def asin(x):
+        return np.arcsin(x)
 
     def sample(self, img: Image, chans, u, v, filtered: bool, clamp_v: bool = False):
         """Bitmap look-up at (u, v): u rightwards, v upwards, repeat wrap (v

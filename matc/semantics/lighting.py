@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 
 from matc.ir.fragments import Light, LightType, Reflection, Transparency, Volume
+from matc.semantics import environment
 from matc.semantics.xp import dot
 
 _DIRECT = (LightType.DIRECT, LightType.DIRECT_AND_AMBIENT, LightType.BACK_DIRECT,
@@ -66,7 +67,7 @@ def light_value(xp, frag: Light, inputs):
             return tuple(col[i] * w for i in range(3))
         total = xp.sum_lights(lit)
     if frag.type in _AMBIENT:
-        amb = xp.irradiance(n, f)
+        amb = environment.irradiance(xp, n, f)
         total = tuple(total[i] + amb[i] for i in range(3))
     return total
 
@@ -87,7 +88,7 @@ def _rough(xp, sharp, diffuse_normal, f: float):
     if f == 0:
         return sharp
     fc = xp.const(f)
-    diffuse = xp.irradiance(diffuse_normal, fc)
+    diffuse = environment.irradiance(xp, diffuse_normal, fc)
     return tuple((xp.const(1.0) - fc) * sharp[i] + fc * diffuse[i] for i in range(3))
 
 
@@ -95,7 +96,7 @@ def reflection_value(xp, frag: Reflection, inputs):
     n, e = xp.surface("normal"), xp.surface("eye")
     ne = dot(n, e)
     r = tuple(xp.const(2.0) * ne * n[i] - e[i] for i in range(3))
-    return _rough(xp, xp.environment(r), n, falloff(frag))
+    return _rough(xp, environment.seen(xp, r), n, falloff(frag))
 
 
 def transparency_value(xp, frag: Transparency, inputs):
@@ -109,4 +110,4 @@ def transparency_value(xp, frag: Transparency, inputs):
     refl = tuple(xp.const(2.0) * cosi * n[i] - e[i] for i in range(3))
     inside = k < 0.0
     d = tuple(xp.where(inside, refl[i], t[i]) for i in range(3))   # total internal reflection
-    return _rough(xp, xp.environment(d), tuple(-c for c in n), falloff(frag))
+    return _rough(xp, environment.seen(xp, d), tuple(-c for c in n), falloff(frag))

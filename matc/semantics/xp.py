@@ -19,10 +19,10 @@ Namespaces that evaluate a surface also provide the scene (the folder's does
 not: those fragments are never constant): ``surface(name)`` (a triple:
 ``position``, ``normal``, ``eye``, ``view``), ``layer(name, channel)``,
 ``sum_lights(f)`` (the sum over the scene's lights of ``f(colour, L,
-attenuation)``, a triple, starting from zero), ``environment(d)``,
-``irradiance(n, falloff)``, ``texture(frag, u, v)``, ``noise(base, x, y, z)``
-(``base`` "perlin" or "point", NaN where a coordinate is not finite) and
-``animation(label)``.
+attenuation)``, a triple, starting from zero), the environment's
+(:mod:`matc.semantics.environment`), ``atan2`` and ``asin``,
+``texture(frag, u, v)``, ``noise(base, x, y, z)`` (``base`` "perlin" or
+"point", NaN where a coordinate is not finite) and ``animation(label)``.
 """
 from __future__ import annotations
 

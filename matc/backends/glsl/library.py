@@ -18,7 +18,7 @@ from matc.semantics import noise_tables as nt
 
 #: every helper, in emission order (each after those it needs)
 ORDER = ("noise_tables", "divide", "minimum", "maximum", "relu", "sample4", "sample", "trig",
-         "environment", "irradiance", "noise", "perlin", "point", "noise_at")
+         "noise", "perlin", "point", "noise_at")
 
 
 class Helper(NamedTuple):

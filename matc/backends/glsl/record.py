@@ -8,9 +8,12 @@ Operations on literals only are done here, in float32 (each operation in
 float64 rounded once to float32 is the float32 result for + - * / and sqrt),
 as numpy does on float32 scalars.  The scene's primitives (lights,
 environment, bitmaps, noise) print calls of the library in ``lib/`` and
-declare the uniforms they read.
+declare the uniforms they read; the scene's loops (lights) and branches
+(the environment's kind) become GLSL blocks.
 """
 from __future__ import annotations
+
+import contextlib
 
 from matc.backends.glsl import scene
 from matc.backends.glsl.literals import float_literal, to_float32, vec3_literal
@@ -89,6 +92,16 @@ class Recorder:
         self.known: dict = {}           # (kind, text) -> the local holding it: one node per value
 
     # -- nodes ---------------------------------------------------------------
+    @contextlib.contextmanager
+    def block(self):
+        """Lines inside ``{ }``: indented, and their locals out of scope after."""
+        indent, known = self.indent, dict(self.known)
+        self.indent += "    "
+        try:
+            yield
+        finally:
+            self.indent, self.known = indent, known
+
     def name(self, prefix: str) -> str:
         self.n += 1
         return f"{prefix}{self.n}"
@@ -228,30 +241,54 @@ class Recorder:
         i = self.name("light")
         self.lines.append(f"{self.indent}for (int {i} = 0; {i} < matc_light_count && {i} < "
                           f"{scene.MAX_LIGHTS}; {i}++) {{")
-        outer, self.indent = self.indent, self.indent + "    "
-        known = dict(self.known)        # the body's locals are out of scope after it
-        vec = tuple(self.leaf(f"matc_light_vector[{i}].{c}") for c in "xyz")
-        directional = self.leaf(f"matc_light_vector[{i}].w") == 0.0
-        towards, att = point_light(self, vec, self.surface("position"))
-        L = tuple(self.where(directional, vec[k], towards[k]) for k in range(3))
-        att = self.where(directional, 1.0, att)
-        term = lit(tuple(self.leaf(f"matc_light_color[{i}].{c}") for c in "xyz"), L, att)
-        for a, t in zip(acc, term):
-            self.lines.append(f"{self.indent}{a.text} = {a.text} + {self.value(t).text};")
-        self.indent, self.known = outer, known
+        with self.block():
+            vec = tuple(self.leaf(f"matc_light_vector[{i}].{c}") for c in "xyz")
+            directional = self.leaf(f"matc_light_vector[{i}].w") == 0.0
+            towards, att = point_light(self, vec, self.surface("position"))
+            L = tuple(self.where(directional, vec[k], towards[k]) for k in range(3))
+            att = self.where(directional, 1.0, att)
+            term = lit(tuple(self.leaf(f"matc_light_color[{i}].{c}") for c in "xyz"), L, att)
+            for a, t in zip(acc, term):
+                self.lines.append(f"{self.indent}{a.text} = {a.text} + {self.value(t).text};")
         self.lines.append(f"{self.indent}}}")
         return tuple(acc)
 
-    def environment(self, d):
-        scene.environment_uniforms(self.needs, self.context, image=True)
-        self.needs.helper("environment")
-        return self.vec3(f"matc_environment({self.triple_text([self.value(x) for x in d])})")
-
-    def irradiance(self, n, falloff):
+    def by_environment(self, uniform, sky, image):
+        """A branch on the environment uniform, each kind's operations in its block."""
         scene.environment_uniforms(self.needs, self.context, image=False)
-        self.needs.helper("irradiance")
-        args = f"{self.triple_text([self.value(x) for x in n])}, {self.value(falloff).text}"
-        return self.vec3(f"matc_irradiance({args})")
+        name = self.name("v")
+        self.lines.append(f"{self.indent}MATC_PRECISE vec3 {name};")
+        for k, (kind, body) in enumerate((("uniform", uniform), ("sky", sky), ("image", image))):
+            test = f"if (matc_env_kind == {scene.ENV_KINDS[kind]}) " if k < 2 else ""
+            self.lines.append(f"{self.indent}{'else ' if k else ''}{test}{{")
+            with self.block():
+                self.lines.append(f"{self.indent}{name} = {self.triple_text([self.value(c) for c in body()])};")
+            self.lines.append(f"{self.indent}}}")
+        return tuple(self.leaf(f"{name}.{c}") for c in "xyz")
+
+    def env_color(self):
+        return tuple(self.leaf(f"matc_env_color.{c}") for c in "xyz")
+
+    def env_zenith(self):
+        return tuple(self.leaf(f"matc_env_zenith.{c}") for c in "xyz")
+
+    def env_ground(self):
+        return tuple(self.leaf(f"matc_env_ground.{c}") for c in "xyz")
+
+    def env_image(self, u, v):
+        scene.environment_uniforms(self.needs, self.context, image=True)
+        self.needs.helper("sample4")
+        u, v = self.value(u), self.value(v)
+        return self.vec3(f"matc_sample4(matc_env_image, {u.text}, {v.text}, true, true).rgb")
+
+    def env_mean(self):
+        return tuple(self.leaf(f"matc_env_irradiance.{c}") for c in "xyz")
+
+    def atan2(self, y, x):
+        return self.call("matc_atan2", y, x, helper="trig")
+
+    def asin(self, x):
+        return self.call("matc_asin", x, helper="trig")
 
     def texture(self, frag, u, v):
         comps = []

@@ -158,21 +158,6 @@ vec3 matc_sample(sampler2D img, float u, float v, bool filtered, ivec3 comps)
                 comps.z < 0 ? 0.0 : t[comps.z]);
 }
 
-// Ambient light at normal n: the environment's cosine-weighted mean over the
-// hemisphere (exact for uniform and sky; precomputed for an image).
-vec3 matc_irradiance(vec3 n, float f)
-{
-    if (matc_env_kind == 0)
-        return matc_env_color;
-    if (matc_env_kind == 1) {
-        MATC_PRECISE float nz = n.z * (1.0 - f * 0.5);
-        MATC_PRECISE float t = (1.0 + nz * 0.6666667) * 0.5;
-        MATC_PRECISE vec3 r = matc_env_ground + (matc_env_zenith - matc_env_ground) * t;
-        return r;
-    }
-    return matc_env_irradiance;
-}
-
 // fmod(x, 256), in (-256, 256), exactly, as noise.wrap: for a power of
 // two it is x - 256 * trunc(x / 256), every step exact (GLSL's mod() is not
 // fmod: it rounds, and its result has the sign of y).
@@ -529,76 +514,120 @@ vec3 matc_every_fragment_color_front(MatcSurface s)
         s218 = s218 + s258;
     }
     MATC_PRECISE vec3 t259 = vec3(s216, s217, s218);
-    MATC_PRECISE vec3 v260 = matc_irradiance(s.normal, 0.5);
-    MATC_PRECISE float s261 = 0.0 + v260.x;
-    MATC_PRECISE float s262 = 0.0 + v260.y;
-    MATC_PRECISE float s263 = 0.0 + v260.z;
-    MATC_PRECISE vec3 t264 = vec3(s261, s262, s263);
-    MATC_PRECISE float s265 = t259.x + t264.x;
-    MATC_PRECISE float s266 = t259.y + t264.y;
-    MATC_PRECISE float s267 = t259.z + t264.z;
-    MATC_PRECISE vec3 t268 = vec3(s265, s266, s267);
-    MATC_PRECISE float s269 = 0.0;
-    MATC_PRECISE float s270 = 0.0;
-    MATC_PRECISE float s271 = 0.0;
-    for (int light272 = 0; light272 < matc_light_count && light272 < 8; light272++) {
-        bool b273 = matc_light_vector[light272].w == 0.0;
-        MATC_PRECISE float s274 = matc_light_vector[light272].x - s.position.x;
-        MATC_PRECISE float s275 = matc_light_vector[light272].y - s.position.y;
-        MATC_PRECISE float s276 = matc_light_vector[light272].z - s.position.z;
-        MATC_PRECISE float s277 = s274 * s274;
-        MATC_PRECISE float s278 = s275 * s275;
-        MATC_PRECISE float s279 = s277 + s278;
-        MATC_PRECISE float s280 = s276 * s276;
-        MATC_PRECISE float s281 = s279 + s280;
-        MATC_PRECISE float s282 = sqrt(s281);
-        MATC_PRECISE float s283 = matc_divide(1.0, s282);
-        bool b284 = s281 > 0.0;
-        MATC_PRECISE float s285 = s274 * s283;
-        MATC_PRECISE float s286 = b284 ? s285 : 0.0;
-        MATC_PRECISE float s287 = s275 * s283;
-        MATC_PRECISE float s288 = b284 ? s287 : 0.0;
-        MATC_PRECISE float s289 = s276 * s283;
-        MATC_PRECISE float s290 = b284 ? s289 : 0.0;
-        MATC_PRECISE float s291 = matc_divide(1.0, s281);
-        MATC_PRECISE float s292 = b284 ? s291 : 0.0;
-        MATC_PRECISE float s293 = b273 ? matc_light_vector[light272].x : s286;
-        MATC_PRECISE float s294 = b273 ? matc_light_vector[light272].y : s288;
-        MATC_PRECISE float s295 = b273 ? matc_light_vector[light272].z : s290;
-        MATC_PRECISE float s296 = b273 ? 1.0 : s292;
-        MATC_PRECISE float s297 = s.normal.x * s293;
-        MATC_PRECISE float s298 = s.normal.y * s294;
-        MATC_PRECISE float s299 = s297 + s298;
-        MATC_PRECISE float s300 = s.normal.z * s295;
-        MATC_PRECISE float s301 = s299 + s300;
-        MATC_PRECISE float s302 = matc_relu(s301);
-        MATC_PRECISE float s303 = 0.75 * s302;
-        MATC_PRECISE float s304 = 1.0 + s301;
-        MATC_PRECISE float s305 = 0.25 * s304;
-        MATC_PRECISE float s306 = s305 * 0.25;
-        MATC_PRECISE float s307 = s303 + s306;
-        MATC_PRECISE float s308 = s307 * s296;
-        MATC_PRECISE float s309 = matc_light_color[light272].x * s308;
-        MATC_PRECISE float s310 = matc_light_color[light272].y * s308;
-        MATC_PRECISE float s311 = matc_light_color[light272].z * s308;
-        s269 = s269 + s309;
-        s270 = s270 + s310;
-        s271 = s271 + s311;
+    MATC_PRECISE vec3 v260;
+    if (matc_env_kind == 0) {
+        v260 = matc_env_color;
     }
-    MATC_PRECISE vec3 v312 = matc_irradiance(s.normal, 0.25);
-    MATC_PRECISE float s313 = s269 + v312.x;
-    MATC_PRECISE float s314 = s270 + v312.y;
-    MATC_PRECISE float s315 = s271 + v312.z;
-    MATC_PRECISE vec3 t316 = vec3(s313, s314, s315);
-    MATC_PRECISE float s317 = t268.x + t316.x;
-    MATC_PRECISE float s318 = t268.y + t316.y;
-    MATC_PRECISE float s319 = t268.z + t316.z;
-    MATC_PRECISE vec3 t320 = vec3(s317, s318, s319);   // lights
-    MATC_PRECISE float s321 = t215.x * t320.x;
-    MATC_PRECISE float s322 = t215.y * t320.y;
-    MATC_PRECISE float s323 = t215.z * t320.z;
-    MATC_PRECISE vec3 t324 = vec3(s321, s322, s323);
-    return t324;
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s261 = s.normal.z * 0.75;
+        MATC_PRECISE float s262 = s261 * 0.6666667;
+        MATC_PRECISE float s263 = 1.0 + s262;
+        MATC_PRECISE float s264 = s263 * 0.5;
+        MATC_PRECISE float s265 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s266 = s265 * s264;
+        MATC_PRECISE float s267 = matc_env_ground.x + s266;
+        MATC_PRECISE float s268 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s269 = s268 * s264;
+        MATC_PRECISE float s270 = matc_env_ground.y + s269;
+        MATC_PRECISE float s271 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s272 = s271 * s264;
+        MATC_PRECISE float s273 = matc_env_ground.z + s272;
+        v260 = vec3(s267, s270, s273);
+    }
+    else {
+        v260 = matc_env_irradiance;
+    }
+    MATC_PRECISE float s274 = 0.0 + v260.x;
+    MATC_PRECISE float s275 = 0.0 + v260.y;
+    MATC_PRECISE float s276 = 0.0 + v260.z;
+    MATC_PRECISE vec3 t277 = vec3(s274, s275, s276);
+    MATC_PRECISE float s278 = t259.x + t277.x;
+    MATC_PRECISE float s279 = t259.y + t277.y;
+    MATC_PRECISE float s280 = t259.z + t277.z;
+    MATC_PRECISE vec3 t281 = vec3(s278, s279, s280);
+    MATC_PRECISE float s282 = 0.0;
+    MATC_PRECISE float s283 = 0.0;
+    MATC_PRECISE float s284 = 0.0;
+    for (int light285 = 0; light285 < matc_light_count && light285 < 8; light285++) {
+        bool b286 = matc_light_vector[light285].w == 0.0;
+        MATC_PRECISE float s287 = matc_light_vector[light285].x - s.position.x;
+        MATC_PRECISE float s288 = matc_light_vector[light285].y - s.position.y;
+        MATC_PRECISE float s289 = matc_light_vector[light285].z - s.position.z;
+        MATC_PRECISE float s290 = s287 * s287;
+        MATC_PRECISE float s291 = s288 * s288;
+        MATC_PRECISE float s292 = s290 + s291;
+        MATC_PRECISE float s293 = s289 * s289;
+        MATC_PRECISE float s294 = s292 + s293;
+        MATC_PRECISE float s295 = sqrt(s294);
+        MATC_PRECISE float s296 = matc_divide(1.0, s295);
+        bool b297 = s294 > 0.0;
+        MATC_PRECISE float s298 = s287 * s296;
+        MATC_PRECISE float s299 = b297 ? s298 : 0.0;
+        MATC_PRECISE float s300 = s288 * s296;
+        MATC_PRECISE float s301 = b297 ? s300 : 0.0;
+        MATC_PRECISE float s302 = s289 * s296;
+        MATC_PRECISE float s303 = b297 ? s302 : 0.0;
+        MATC_PRECISE float s304 = matc_divide(1.0, s294);
+        MATC_PRECISE float s305 = b297 ? s304 : 0.0;
+        MATC_PRECISE float s306 = b286 ? matc_light_vector[light285].x : s299;
+        MATC_PRECISE float s307 = b286 ? matc_light_vector[light285].y : s301;
+        MATC_PRECISE float s308 = b286 ? matc_light_vector[light285].z : s303;
+        MATC_PRECISE float s309 = b286 ? 1.0 : s305;
+        MATC_PRECISE float s310 = s.normal.x * s306;
+        MATC_PRECISE float s311 = s.normal.y * s307;
+        MATC_PRECISE float s312 = s310 + s311;
+        MATC_PRECISE float s313 = s.normal.z * s308;
+        MATC_PRECISE float s314 = s312 + s313;
+        MATC_PRECISE float s315 = matc_relu(s314);
+        MATC_PRECISE float s316 = 0.75 * s315;
+        MATC_PRECISE float s317 = 1.0 + s314;
+        MATC_PRECISE float s318 = 0.25 * s317;
+        MATC_PRECISE float s319 = s318 * 0.25;
+        MATC_PRECISE float s320 = s316 + s319;
+        MATC_PRECISE float s321 = s320 * s309;
+        MATC_PRECISE float s322 = matc_light_color[light285].x * s321;
+        MATC_PRECISE float s323 = matc_light_color[light285].y * s321;
+        MATC_PRECISE float s324 = matc_light_color[light285].z * s321;
+        s282 = s282 + s322;
+        s283 = s283 + s323;
+        s284 = s284 + s324;
+    }
+    MATC_PRECISE vec3 v325;
+    if (matc_env_kind == 0) {
+        v325 = matc_env_color;
+    }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s326 = s.normal.z * 0.875;
+        MATC_PRECISE float s327 = s326 * 0.6666667;
+        MATC_PRECISE float s328 = 1.0 + s327;
+        MATC_PRECISE float s329 = s328 * 0.5;
+        MATC_PRECISE float s330 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s331 = s330 * s329;
+        MATC_PRECISE float s332 = matc_env_ground.x + s331;
+        MATC_PRECISE float s333 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s334 = s333 * s329;
+        MATC_PRECISE float s335 = matc_env_ground.y + s334;
+        MATC_PRECISE float s336 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s337 = s336 * s329;
+        MATC_PRECISE float s338 = matc_env_ground.z + s337;
+        v325 = vec3(s332, s335, s338);
+    }
+    else {
+        v325 = matc_env_irradiance;
+    }
+    MATC_PRECISE float s339 = s282 + v325.x;
+    MATC_PRECISE float s340 = s283 + v325.y;
+    MATC_PRECISE float s341 = s284 + v325.z;
+    MATC_PRECISE vec3 t342 = vec3(s339, s340, s341);
+    MATC_PRECISE float s343 = t281.x + t342.x;
+    MATC_PRECISE float s344 = t281.y + t342.y;
+    MATC_PRECISE float s345 = t281.z + t342.z;
+    MATC_PRECISE vec3 t346 = vec3(s343, s344, s345);   // lights
+    MATC_PRECISE float s347 = t215.x * t346.x;
+    MATC_PRECISE float s348 = t215.y * t346.y;
+    MATC_PRECISE float s349 = t215.z * t346.z;
+    MATC_PRECISE vec3 t350 = vec3(s347, s348, s349);
+    return t350;
 }
 
 vec3 matc_every_fragment_color_back(MatcSurface s)
@@ -654,85 +683,129 @@ vec3 matc_every_fragment_color_back(MatcSurface s)
         s6 = s6 + s46;
     }
     MATC_PRECISE vec3 t47 = vec3(s4, s5, s6);
-    MATC_PRECISE vec3 v48 = matc_irradiance(vec3(s1, s2, s3), 0.0);
-    MATC_PRECISE float s49 = 0.0 + v48.x;
-    MATC_PRECISE float s50 = 0.0 + v48.y;
-    MATC_PRECISE float s51 = 0.0 + v48.z;
-    MATC_PRECISE vec3 t52 = vec3(s49, s50, s51);
-    MATC_PRECISE float s53 = t47.x + t52.x;
-    MATC_PRECISE float s54 = t47.y + t52.y;
-    MATC_PRECISE float s55 = t47.z + t52.z;
-    MATC_PRECISE vec3 t56 = vec3(s53, s54, s55);
-    MATC_PRECISE float s57 = 0.0;
-    MATC_PRECISE float s58 = 0.0;
-    MATC_PRECISE float s59 = 0.0;
-    for (int light60 = 0; light60 < matc_light_count && light60 < 8; light60++) {
-        bool b61 = matc_light_vector[light60].w == 0.0;
-        MATC_PRECISE float s62 = matc_light_vector[light60].x - s.position.x;
-        MATC_PRECISE float s63 = matc_light_vector[light60].y - s.position.y;
-        MATC_PRECISE float s64 = matc_light_vector[light60].z - s.position.z;
-        MATC_PRECISE float s65 = s62 * s62;
-        MATC_PRECISE float s66 = s63 * s63;
-        MATC_PRECISE float s67 = s65 + s66;
-        MATC_PRECISE float s68 = s64 * s64;
-        MATC_PRECISE float s69 = s67 + s68;
-        MATC_PRECISE float s70 = sqrt(s69);
-        MATC_PRECISE float s71 = matc_divide(1.0, s70);
-        bool b72 = s69 > 0.0;
-        MATC_PRECISE float s73 = s62 * s71;
-        MATC_PRECISE float s74 = b72 ? s73 : 0.0;
-        MATC_PRECISE float s75 = s63 * s71;
-        MATC_PRECISE float s76 = b72 ? s75 : 0.0;
-        MATC_PRECISE float s77 = s64 * s71;
-        MATC_PRECISE float s78 = b72 ? s77 : 0.0;
-        MATC_PRECISE float s79 = matc_divide(1.0, s69);
-        MATC_PRECISE float s80 = b72 ? s79 : 0.0;
-        MATC_PRECISE float s81 = b61 ? matc_light_vector[light60].x : s74;
-        MATC_PRECISE float s82 = b61 ? matc_light_vector[light60].y : s76;
-        MATC_PRECISE float s83 = b61 ? matc_light_vector[light60].z : s78;
-        MATC_PRECISE float s84 = b61 ? 1.0 : s80;
-        MATC_PRECISE float s85 = s1 * s81;
-        MATC_PRECISE float s86 = s2 * s82;
-        MATC_PRECISE float s87 = s85 + s86;
-        MATC_PRECISE float s88 = s3 * s83;
-        MATC_PRECISE float s89 = s87 + s88;
-        MATC_PRECISE float s90 = matc_relu(s89);
-        MATC_PRECISE float s91 = 0.0 * s90;
-        MATC_PRECISE float s92 = 1.0 + s89;
-        MATC_PRECISE float s93 = 1.0 * s92;
-        MATC_PRECISE float s94 = s93 * 0.25;
-        MATC_PRECISE float s95 = s91 + s94;
-        MATC_PRECISE float s96 = s95 * s84;
-        MATC_PRECISE float s97 = matc_light_color[light60].x * s96;
-        MATC_PRECISE float s98 = matc_light_color[light60].y * s96;
-        MATC_PRECISE float s99 = matc_light_color[light60].z * s96;
-        s57 = s57 + s97;
-        s58 = s58 + s98;
-        s59 = s59 + s99;
+    MATC_PRECISE vec3 v48;
+    if (matc_env_kind == 0) {
+        v48 = matc_env_color;
     }
-    MATC_PRECISE vec3 v100 = matc_irradiance(vec3(s1, s2, s3), 1.0);
-    MATC_PRECISE float s101 = s57 + v100.x;
-    MATC_PRECISE float s102 = s58 + v100.y;
-    MATC_PRECISE float s103 = s59 + v100.z;
-    MATC_PRECISE vec3 t104 = vec3(s101, s102, s103);
-    MATC_PRECISE float s105 = t56.x + t104.x;
-    MATC_PRECISE float s106 = t56.y + t104.y;
-    MATC_PRECISE float s107 = t56.z + t104.z;
-    MATC_PRECISE vec3 t108 = vec3(s105, s106, s107);   // backs
-    MATC_PRECISE vec3 t109 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
-    MATC_PRECISE float s110 = t109.x * 2.0;
-    MATC_PRECISE float s111 = t109.y * 2.0;
-    MATC_PRECISE vec3 t112 = vec3(s110, s111, 0.0);
-    MATC_PRECISE vec3 v113 = matc_sample(matc_bitmap_4, t112.x, t112.y, false, ivec3(0, 1, 2));
-    MATC_PRECISE float s114 = matc_minimum(v113.x, 0.5);
-    MATC_PRECISE float s115 = matc_minimum(v113.y, 0.5);
-    MATC_PRECISE float s116 = matc_minimum(v113.z, 0.5);
-    MATC_PRECISE vec3 t117 = vec3(s114, s115, s116);
-    MATC_PRECISE float s118 = t108.x * t117.x;
-    MATC_PRECISE float s119 = t108.y * t117.y;
-    MATC_PRECISE float s120 = t108.z * t117.z;
-    MATC_PRECISE vec3 t121 = vec3(s118, s119, s120);
-    return t121;
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s49 = s3 * 1.0;
+        MATC_PRECISE float s50 = s49 * 0.6666667;
+        MATC_PRECISE float s51 = 1.0 + s50;
+        MATC_PRECISE float s52 = s51 * 0.5;
+        MATC_PRECISE float s53 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s54 = s53 * s52;
+        MATC_PRECISE float s55 = matc_env_ground.x + s54;
+        MATC_PRECISE float s56 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s57 = s56 * s52;
+        MATC_PRECISE float s58 = matc_env_ground.y + s57;
+        MATC_PRECISE float s59 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s60 = s59 * s52;
+        MATC_PRECISE float s61 = matc_env_ground.z + s60;
+        v48 = vec3(s55, s58, s61);
+    }
+    else {
+        v48 = matc_env_irradiance;
+    }
+    MATC_PRECISE float s62 = 0.0 + v48.x;
+    MATC_PRECISE float s63 = 0.0 + v48.y;
+    MATC_PRECISE float s64 = 0.0 + v48.z;
+    MATC_PRECISE vec3 t65 = vec3(s62, s63, s64);
+    MATC_PRECISE float s66 = t47.x + t65.x;
+    MATC_PRECISE float s67 = t47.y + t65.y;
+    MATC_PRECISE float s68 = t47.z + t65.z;
+    MATC_PRECISE vec3 t69 = vec3(s66, s67, s68);
+    MATC_PRECISE float s70 = 0.0;
+    MATC_PRECISE float s71 = 0.0;
+    MATC_PRECISE float s72 = 0.0;
+    for (int light73 = 0; light73 < matc_light_count && light73 < 8; light73++) {
+        bool b74 = matc_light_vector[light73].w == 0.0;
+        MATC_PRECISE float s75 = matc_light_vector[light73].x - s.position.x;
+        MATC_PRECISE float s76 = matc_light_vector[light73].y - s.position.y;
+        MATC_PRECISE float s77 = matc_light_vector[light73].z - s.position.z;
+        MATC_PRECISE float s78 = s75 * s75;
+        MATC_PRECISE float s79 = s76 * s76;
+        MATC_PRECISE float s80 = s78 + s79;
+        MATC_PRECISE float s81 = s77 * s77;
+        MATC_PRECISE float s82 = s80 + s81;
+        MATC_PRECISE float s83 = sqrt(s82);
+        MATC_PRECISE float s84 = matc_divide(1.0, s83);
+        bool b85 = s82 > 0.0;
+        MATC_PRECISE float s86 = s75 * s84;
+        MATC_PRECISE float s87 = b85 ? s86 : 0.0;
+        MATC_PRECISE float s88 = s76 * s84;
+        MATC_PRECISE float s89 = b85 ? s88 : 0.0;
+        MATC_PRECISE float s90 = s77 * s84;
+        MATC_PRECISE float s91 = b85 ? s90 : 0.0;
+        MATC_PRECISE float s92 = matc_divide(1.0, s82);
+        MATC_PRECISE float s93 = b85 ? s92 : 0.0;
+        MATC_PRECISE float s94 = b74 ? matc_light_vector[light73].x : s87;
+        MATC_PRECISE float s95 = b74 ? matc_light_vector[light73].y : s89;
+        MATC_PRECISE float s96 = b74 ? matc_light_vector[light73].z : s91;
+        MATC_PRECISE float s97 = b74 ? 1.0 : s93;
+        MATC_PRECISE float s98 = s1 * s94;
+        MATC_PRECISE float s99 = s2 * s95;
+        MATC_PRECISE float s100 = s98 + s99;
+        MATC_PRECISE float s101 = s3 * s96;
+        MATC_PRECISE float s102 = s100 + s101;
+        MATC_PRECISE float s103 = matc_relu(s102);
+        MATC_PRECISE float s104 = 0.0 * s103;
+        MATC_PRECISE float s105 = 1.0 + s102;
+        MATC_PRECISE float s106 = 1.0 * s105;
+        MATC_PRECISE float s107 = s106 * 0.25;
+        MATC_PRECISE float s108 = s104 + s107;
+        MATC_PRECISE float s109 = s108 * s97;
+        MATC_PRECISE float s110 = matc_light_color[light73].x * s109;
+        MATC_PRECISE float s111 = matc_light_color[light73].y * s109;
+        MATC_PRECISE float s112 = matc_light_color[light73].z * s109;
+        s70 = s70 + s110;
+        s71 = s71 + s111;
+        s72 = s72 + s112;
+    }
+    MATC_PRECISE vec3 v113;
+    if (matc_env_kind == 0) {
+        v113 = matc_env_color;
+    }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s114 = s3 * 0.5;
+        MATC_PRECISE float s115 = s114 * 0.6666667;
+        MATC_PRECISE float s116 = 1.0 + s115;
+        MATC_PRECISE float s117 = s116 * 0.5;
+        MATC_PRECISE float s118 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s119 = s118 * s117;
+        MATC_PRECISE float s120 = matc_env_ground.x + s119;
+        MATC_PRECISE float s121 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s122 = s121 * s117;
+        MATC_PRECISE float s123 = matc_env_ground.y + s122;
+        MATC_PRECISE float s124 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s125 = s124 * s117;
+        MATC_PRECISE float s126 = matc_env_ground.z + s125;
+        v113 = vec3(s120, s123, s126);
+    }
+    else {
+        v113 = matc_env_irradiance;
+    }
+    MATC_PRECISE float s127 = s70 + v113.x;
+    MATC_PRECISE float s128 = s71 + v113.y;
+    MATC_PRECISE float s129 = s72 + v113.z;
+    MATC_PRECISE vec3 t130 = vec3(s127, s128, s129);
+    MATC_PRECISE float s131 = t69.x + t130.x;
+    MATC_PRECISE float s132 = t69.y + t130.y;
+    MATC_PRECISE float s133 = t69.z + t130.z;
+    MATC_PRECISE vec3 t134 = vec3(s131, s132, s133);   // backs
+    MATC_PRECISE vec3 t135 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
+    MATC_PRECISE float s136 = t135.x * 2.0;
+    MATC_PRECISE float s137 = t135.y * 2.0;
+    MATC_PRECISE vec3 t138 = vec3(s136, s137, 0.0);
+    MATC_PRECISE vec3 v139 = matc_sample(matc_bitmap_4, t138.x, t138.y, false, ivec3(0, 1, 2));
+    MATC_PRECISE float s140 = matc_minimum(v139.x, 0.5);
+    MATC_PRECISE float s141 = matc_minimum(v139.y, 0.5);
+    MATC_PRECISE float s142 = matc_minimum(v139.z, 0.5);
+    MATC_PRECISE vec3 t143 = vec3(s140, s141, s142);
+    MATC_PRECISE float s144 = t134.x * t143.x;
+    MATC_PRECISE float s145 = t134.y * t143.y;
+    MATC_PRECISE float s146 = t134.z * t143.z;
+    MATC_PRECISE vec3 t147 = vec3(s144, s145, s146);
+    return t147;
 }
 
 vec3 matc_every_fragment_displacement_front(MatcSurface s)

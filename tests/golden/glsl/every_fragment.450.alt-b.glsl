@@ -23,8 +23,8 @@ uniform int matc_env_kind = 0;
 uniform vec3 matc_env_color = vec3(0.2, 0.2, 0.2);
 uniform vec3 matc_env_zenith = vec3(0.6, 0.7, 0.9);
 uniform vec3 matc_env_ground = vec3(0.2, 0.18, 0.15);
-uniform sampler2D matc_env_image;
 uniform vec3 matc_env_irradiance = vec3(0.0, 0.0, 0.0);
+uniform sampler2D matc_env_image;
 uniform sampler2D matc_bitmap_4;
 
 // Noise tables: matc.semantics.noise_tables (Perlin's improved-noise permutation and gradients).
@@ -204,36 +204,6 @@ float matc_asin(float x)
     return x < 0.0 ? -r : r;
 }
 
-// What the environment shows along unit direction d.
-vec3 matc_environment(vec3 d)
-{
-    if (matc_env_kind == 0)
-        return matc_env_color;
-    if (matc_env_kind == 1) {
-        MATC_PRECISE float t = (1.0 + d.z) * 0.5;
-        MATC_PRECISE vec3 r = matc_env_ground + (matc_env_zenith - matc_env_ground) * t;
-        return r;
-    }
-    MATC_PRECISE float u = 0.5 + matc_atan2(d.y, d.x) * 0.15915494;
-    MATC_PRECISE float v = 0.5 + matc_asin(clamp(d.z, -1.0, 1.0)) * 0.31830987;
-    return matc_sample4(matc_env_image, u, v, true, true).rgb;
-}
-
-// Ambient light at normal n: the environment's cosine-weighted mean over the
-// hemisphere (exact for uniform and sky; precomputed for an image).
-vec3 matc_irradiance(vec3 n, float f)
-{
-    if (matc_env_kind == 0)
-        return matc_env_color;
-    if (matc_env_kind == 1) {
-        MATC_PRECISE float nz = n.z * (1.0 - f * 0.5);
-        MATC_PRECISE float t = (1.0 + nz * 0.6666667) * 0.5;
-        MATC_PRECISE vec3 r = matc_env_ground + (matc_env_zenith - matc_env_ground) * t;
-        return r;
-    }
-    return matc_env_irradiance;
-}
-
 // fmod(x, 256), in (-256, 256), exactly, as noise.wrap: for a power of
 // two it is x - 256 * trunc(x / 256), every step exact (GLSL's mod() is not
 // fmod: it rounds, and its result has the sign of y).
@@ -392,87 +362,218 @@ vec3 matc_every_fragment_color_front(MatcSurface s)
     MATC_PRECISE float s59 = s58 - s.eye.y;
     MATC_PRECISE float s60 = s55 * s.normal.z;
     MATC_PRECISE float s61 = s60 - s.eye.z;
-    MATC_PRECISE vec3 v62 = matc_environment(vec3(s57, s59, s61));
-    MATC_PRECISE vec3 v63 = matc_irradiance(s.normal, 0.2);
-    MATC_PRECISE float s64 = 0.8 * v62.x;
-    MATC_PRECISE float s65 = 0.2 * v63.x;
-    MATC_PRECISE float s66 = s64 + s65;
-    MATC_PRECISE float s67 = 0.8 * v62.y;
-    MATC_PRECISE float s68 = 0.2 * v63.y;
-    MATC_PRECISE float s69 = s67 + s68;
-    MATC_PRECISE float s70 = 0.8 * v62.z;
-    MATC_PRECISE float s71 = 0.2 * v63.z;
-    MATC_PRECISE float s72 = s70 + s71;
-    MATC_PRECISE vec3 t73 = vec3(s66, s69, s72);
-    MATC_PRECISE float s74 = s54 * s54;
-    MATC_PRECISE float s75 = 1.0 - s74;
-    MATC_PRECISE float s76 = 0.56532305 * s75;
-    MATC_PRECISE float s77 = 1.0 - s76;
-    MATC_PRECISE float s78 = matc_relu(s77);
-    MATC_PRECISE float s79 = sqrt(s78);
-    MATC_PRECISE float s80 = -0.7518797 * s.eye.x;
-    MATC_PRECISE float s81 = 0.7518797 * s54;
-    MATC_PRECISE float s82 = s81 - s79;
-    MATC_PRECISE float s83 = s82 * s.normal.x;
-    MATC_PRECISE float s84 = s80 + s83;
-    MATC_PRECISE float s85 = -0.7518797 * s.eye.y;
-    MATC_PRECISE float s86 = s82 * s.normal.y;
-    MATC_PRECISE float s87 = s85 + s86;
-    MATC_PRECISE float s88 = -0.7518797 * s.eye.z;
-    MATC_PRECISE float s89 = s82 * s.normal.z;
-    MATC_PRECISE float s90 = s88 + s89;
-    bool b91 = s77 < 0.0;
-    MATC_PRECISE float s92 = b91 ? s57 : s84;
-    MATC_PRECISE float s93 = b91 ? s59 : s87;
-    MATC_PRECISE float s94 = b91 ? s61 : s90;
-    MATC_PRECISE vec3 v95 = matc_environment(vec3(s92, s93, s94));
-    MATC_PRECISE float s96 = -s.normal.x;
-    MATC_PRECISE float s97 = -s.normal.y;
-    MATC_PRECISE float s98 = -s.normal.z;
-    MATC_PRECISE float s99 = t73.x + v95.x;
-    MATC_PRECISE float s100 = t73.y + v95.y;
-    MATC_PRECISE float s101 = t73.z + v95.z;
-    MATC_PRECISE vec3 t102 = vec3(s99, s100, s101);
-    MATC_PRECISE float s103 = 1.5625 * s75;
-    MATC_PRECISE float s104 = 1.0 - s103;
-    MATC_PRECISE float s105 = matc_relu(s104);
-    MATC_PRECISE float s106 = sqrt(s105);
-    MATC_PRECISE float s107 = -1.25 * s.eye.x;
-    MATC_PRECISE float s108 = 1.25 * s54;
-    MATC_PRECISE float s109 = s108 - s106;
-    MATC_PRECISE float s110 = s109 * s.normal.x;
-    MATC_PRECISE float s111 = s107 + s110;
-    MATC_PRECISE float s112 = -1.25 * s.eye.y;
-    MATC_PRECISE float s113 = s109 * s.normal.y;
-    MATC_PRECISE float s114 = s112 + s113;
-    MATC_PRECISE float s115 = -1.25 * s.eye.z;
-    MATC_PRECISE float s116 = s109 * s.normal.z;
-    MATC_PRECISE float s117 = s115 + s116;
-    bool b118 = s104 < 0.0;
-    MATC_PRECISE float s119 = b118 ? s57 : s111;
-    MATC_PRECISE float s120 = b118 ? s59 : s114;
-    MATC_PRECISE float s121 = b118 ? s61 : s117;
-    MATC_PRECISE vec3 v122 = matc_environment(vec3(s119, s120, s121));
-    MATC_PRECISE vec3 v123 = matc_irradiance(vec3(s96, s97, s98), 0.1);
-    MATC_PRECISE float s124 = 0.9 * v122.x;
-    MATC_PRECISE float s125 = 0.1 * v123.x;
-    MATC_PRECISE float s126 = s124 + s125;
-    MATC_PRECISE float s127 = 0.9 * v122.y;
-    MATC_PRECISE float s128 = 0.1 * v123.y;
-    MATC_PRECISE float s129 = s127 + s128;
-    MATC_PRECISE float s130 = 0.9 * v122.z;
-    MATC_PRECISE float s131 = 0.1 * v123.z;
-    MATC_PRECISE float s132 = s130 + s131;
-    MATC_PRECISE vec3 t133 = vec3(s126, s129, s132);
-    MATC_PRECISE float s134 = t102.x + t133.x;
-    MATC_PRECISE float s135 = t102.y + t133.y;
-    MATC_PRECISE float s136 = t102.z + t133.z;
-    MATC_PRECISE vec3 t137 = vec3(s134, s135, s136);   // env
-    MATC_PRECISE float s138 = t49.x + t137.x;
-    MATC_PRECISE float s139 = t49.y + t137.y;
-    MATC_PRECISE float s140 = t49.z + t137.z;
-    MATC_PRECISE vec3 t141 = vec3(s138, s139, s140);
-    return t141;
+    MATC_PRECISE vec3 v62;
+    if (matc_env_kind == 0) {
+        v62 = matc_env_color;
+    }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s63 = 1.0 + s61;
+        MATC_PRECISE float s64 = s63 * 0.5;
+        MATC_PRECISE float s65 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s66 = s65 * s64;
+        MATC_PRECISE float s67 = matc_env_ground.x + s66;
+        MATC_PRECISE float s68 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s69 = s68 * s64;
+        MATC_PRECISE float s70 = matc_env_ground.y + s69;
+        MATC_PRECISE float s71 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s72 = s71 * s64;
+        MATC_PRECISE float s73 = matc_env_ground.z + s72;
+        v62 = vec3(s67, s70, s73);
+    }
+    else {
+        MATC_PRECISE float s74 = matc_maximum(s61, -1.0);
+        MATC_PRECISE float s75 = matc_minimum(s74, 1.0);
+        MATC_PRECISE float s76 = matc_atan2(s59, s57);
+        MATC_PRECISE float s77 = s76 * 0.15915494;
+        MATC_PRECISE float s78 = 0.5 + s77;
+        MATC_PRECISE float s79 = matc_asin(s75);
+        MATC_PRECISE float s80 = s79 * 0.31830987;
+        MATC_PRECISE float s81 = 0.5 + s80;
+        MATC_PRECISE vec3 v82 = matc_sample4(matc_env_image, s78, s81, true, true).rgb;
+        v62 = v82;
+    }
+    MATC_PRECISE vec3 v83;
+    if (matc_env_kind == 0) {
+        v83 = matc_env_color;
+    }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s84 = s.normal.z * 0.9;
+        MATC_PRECISE float s85 = s84 * 0.6666667;
+        MATC_PRECISE float s86 = 1.0 + s85;
+        MATC_PRECISE float s87 = s86 * 0.5;
+        MATC_PRECISE float s88 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s89 = s88 * s87;
+        MATC_PRECISE float s90 = matc_env_ground.x + s89;
+        MATC_PRECISE float s91 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s92 = s91 * s87;
+        MATC_PRECISE float s93 = matc_env_ground.y + s92;
+        MATC_PRECISE float s94 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s95 = s94 * s87;
+        MATC_PRECISE float s96 = matc_env_ground.z + s95;
+        v83 = vec3(s90, s93, s96);
+    }
+    else {
+        v83 = matc_env_irradiance;
+    }
+    MATC_PRECISE float s97 = 0.8 * v62.x;
+    MATC_PRECISE float s98 = 0.2 * v83.x;
+    MATC_PRECISE float s99 = s97 + s98;
+    MATC_PRECISE float s100 = 0.8 * v62.y;
+    MATC_PRECISE float s101 = 0.2 * v83.y;
+    MATC_PRECISE float s102 = s100 + s101;
+    MATC_PRECISE float s103 = 0.8 * v62.z;
+    MATC_PRECISE float s104 = 0.2 * v83.z;
+    MATC_PRECISE float s105 = s103 + s104;
+    MATC_PRECISE vec3 t106 = vec3(s99, s102, s105);
+    MATC_PRECISE float s107 = s54 * s54;
+    MATC_PRECISE float s108 = 1.0 - s107;
+    MATC_PRECISE float s109 = 0.56532305 * s108;
+    MATC_PRECISE float s110 = 1.0 - s109;
+    MATC_PRECISE float s111 = matc_relu(s110);
+    MATC_PRECISE float s112 = sqrt(s111);
+    MATC_PRECISE float s113 = -0.7518797 * s.eye.x;
+    MATC_PRECISE float s114 = 0.7518797 * s54;
+    MATC_PRECISE float s115 = s114 - s112;
+    MATC_PRECISE float s116 = s115 * s.normal.x;
+    MATC_PRECISE float s117 = s113 + s116;
+    MATC_PRECISE float s118 = -0.7518797 * s.eye.y;
+    MATC_PRECISE float s119 = s115 * s.normal.y;
+    MATC_PRECISE float s120 = s118 + s119;
+    MATC_PRECISE float s121 = -0.7518797 * s.eye.z;
+    MATC_PRECISE float s122 = s115 * s.normal.z;
+    MATC_PRECISE float s123 = s121 + s122;
+    bool b124 = s110 < 0.0;
+    MATC_PRECISE float s125 = b124 ? s57 : s117;
+    MATC_PRECISE float s126 = b124 ? s59 : s120;
+    MATC_PRECISE float s127 = b124 ? s61 : s123;
+    MATC_PRECISE vec3 v128;
+    if (matc_env_kind == 0) {
+        v128 = matc_env_color;
+    }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s129 = 1.0 + s127;
+        MATC_PRECISE float s130 = s129 * 0.5;
+        MATC_PRECISE float s131 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s132 = s131 * s130;
+        MATC_PRECISE float s133 = matc_env_ground.x + s132;
+        MATC_PRECISE float s134 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s135 = s134 * s130;
+        MATC_PRECISE float s136 = matc_env_ground.y + s135;
+        MATC_PRECISE float s137 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s138 = s137 * s130;
+        MATC_PRECISE float s139 = matc_env_ground.z + s138;
+        v128 = vec3(s133, s136, s139);
+    }
+    else {
+        MATC_PRECISE float s140 = matc_maximum(s127, -1.0);
+        MATC_PRECISE float s141 = matc_minimum(s140, 1.0);
+        MATC_PRECISE float s142 = matc_atan2(s126, s125);
+        MATC_PRECISE float s143 = s142 * 0.15915494;
+        MATC_PRECISE float s144 = 0.5 + s143;
+        MATC_PRECISE float s145 = matc_asin(s141);
+        MATC_PRECISE float s146 = s145 * 0.31830987;
+        MATC_PRECISE float s147 = 0.5 + s146;
+        MATC_PRECISE vec3 v148 = matc_sample4(matc_env_image, s144, s147, true, true).rgb;
+        v128 = v148;
+    }
+    MATC_PRECISE float s149 = -s.normal.x;
+    MATC_PRECISE float s150 = -s.normal.y;
+    MATC_PRECISE float s151 = -s.normal.z;
+    MATC_PRECISE float s152 = t106.x + v128.x;
+    MATC_PRECISE float s153 = t106.y + v128.y;
+    MATC_PRECISE float s154 = t106.z + v128.z;
+    MATC_PRECISE vec3 t155 = vec3(s152, s153, s154);
+    MATC_PRECISE float s156 = 1.5625 * s108;
+    MATC_PRECISE float s157 = 1.0 - s156;
+    MATC_PRECISE float s158 = matc_relu(s157);
+    MATC_PRECISE float s159 = sqrt(s158);
+    MATC_PRECISE float s160 = -1.25 * s.eye.x;
+    MATC_PRECISE float s161 = 1.25 * s54;
+    MATC_PRECISE float s162 = s161 - s159;
+    MATC_PRECISE float s163 = s162 * s.normal.x;
+    MATC_PRECISE float s164 = s160 + s163;
+    MATC_PRECISE float s165 = -1.25 * s.eye.y;
+    MATC_PRECISE float s166 = s162 * s.normal.y;
+    MATC_PRECISE float s167 = s165 + s166;
+    MATC_PRECISE float s168 = -1.25 * s.eye.z;
+    MATC_PRECISE float s169 = s162 * s.normal.z;
+    MATC_PRECISE float s170 = s168 + s169;
+    bool b171 = s157 < 0.0;
+    MATC_PRECISE float s172 = b171 ? s57 : s164;
+    MATC_PRECISE float s173 = b171 ? s59 : s167;
+    MATC_PRECISE float s174 = b171 ? s61 : s170;
+    MATC_PRECISE vec3 v175;
+    if (matc_env_kind == 0) {
+        v175 = matc_env_color;
+    }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s176 = 1.0 + s174;
+        MATC_PRECISE float s177 = s176 * 0.5;
+        MATC_PRECISE float s178 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s179 = s178 * s177;
+        MATC_PRECISE float s180 = matc_env_ground.x + s179;
+        MATC_PRECISE float s181 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s182 = s181 * s177;
+        MATC_PRECISE float s183 = matc_env_ground.y + s182;
+        MATC_PRECISE float s184 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s185 = s184 * s177;
+        MATC_PRECISE float s186 = matc_env_ground.z + s185;
+        v175 = vec3(s180, s183, s186);
+    }
+    else {
+        MATC_PRECISE float s187 = matc_maximum(s174, -1.0);
+        MATC_PRECISE float s188 = matc_minimum(s187, 1.0);
+        MATC_PRECISE float s189 = matc_atan2(s173, s172);
+        MATC_PRECISE float s190 = s189 * 0.15915494;
+        MATC_PRECISE float s191 = 0.5 + s190;
+        MATC_PRECISE float s192 = matc_asin(s188);
+        MATC_PRECISE float s193 = s192 * 0.31830987;
+        MATC_PRECISE float s194 = 0.5 + s193;
+        MATC_PRECISE vec3 v195 = matc_sample4(matc_env_image, s191, s194, true, true).rgb;
+        v175 = v195;
+    }
+    MATC_PRECISE vec3 v196;
+    if (matc_env_kind == 0) {
+        v196 = matc_env_color;
+    }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s197 = s151 * 0.95;
+        MATC_PRECISE float s198 = s197 * 0.6666667;
+        MATC_PRECISE float s199 = 1.0 + s198;
+        MATC_PRECISE float s200 = s199 * 0.5;
+        MATC_PRECISE float s201 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s202 = s201 * s200;
+        MATC_PRECISE float s203 = matc_env_ground.x + s202;
+        MATC_PRECISE float s204 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s205 = s204 * s200;
+        MATC_PRECISE float s206 = matc_env_ground.y + s205;
+        MATC_PRECISE float s207 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s208 = s207 * s200;
+        MATC_PRECISE float s209 = matc_env_ground.z + s208;
+        v196 = vec3(s203, s206, s209);
+    }
+    else {
+        v196 = matc_env_irradiance;
+    }
+    MATC_PRECISE float s210 = 0.9 * v175.x;
+    MATC_PRECISE float s211 = 0.1 * v196.x;
+    MATC_PRECISE float s212 = s210 + s211;
+    MATC_PRECISE float s213 = 0.9 * v175.y;
+    MATC_PRECISE float s214 = 0.1 * v196.y;
+    MATC_PRECISE float s215 = s213 + s214;
+    MATC_PRECISE float s216 = 0.9 * v175.z;
+    MATC_PRECISE float s217 = 0.1 * v196.z;
+    MATC_PRECISE float s218 = s216 + s217;
+    MATC_PRECISE vec3 t219 = vec3(s212, s215, s218);
+    MATC_PRECISE float s220 = t155.x + t219.x;
+    MATC_PRECISE float s221 = t155.y + t219.y;
+    MATC_PRECISE float s222 = t155.z + t219.z;
+    MATC_PRECISE vec3 t223 = vec3(s220, s221, s222);   // env
+    MATC_PRECISE float s224 = t49.x + t223.x;
+    MATC_PRECISE float s225 = t49.y + t223.y;
+    MATC_PRECISE float s226 = t49.z + t223.z;
+    MATC_PRECISE vec3 t227 = vec3(s224, s225, s226);
+    return t227;
 }
 
 vec3 matc_every_fragment_color_back(MatcSurface s)
@@ -528,85 +629,129 @@ vec3 matc_every_fragment_color_back(MatcSurface s)
         s6 = s6 + s46;
     }
     MATC_PRECISE vec3 t47 = vec3(s4, s5, s6);
-    MATC_PRECISE vec3 v48 = matc_irradiance(vec3(s1, s2, s3), 0.0);
-    MATC_PRECISE float s49 = 0.0 + v48.x;
-    MATC_PRECISE float s50 = 0.0 + v48.y;
-    MATC_PRECISE float s51 = 0.0 + v48.z;
-    MATC_PRECISE vec3 t52 = vec3(s49, s50, s51);
-    MATC_PRECISE float s53 = t47.x + t52.x;
-    MATC_PRECISE float s54 = t47.y + t52.y;
-    MATC_PRECISE float s55 = t47.z + t52.z;
-    MATC_PRECISE vec3 t56 = vec3(s53, s54, s55);
-    MATC_PRECISE float s57 = 0.0;
-    MATC_PRECISE float s58 = 0.0;
-    MATC_PRECISE float s59 = 0.0;
-    for (int light60 = 0; light60 < matc_light_count && light60 < 8; light60++) {
-        bool b61 = matc_light_vector[light60].w == 0.0;
-        MATC_PRECISE float s62 = matc_light_vector[light60].x - s.position.x;
-        MATC_PRECISE float s63 = matc_light_vector[light60].y - s.position.y;
-        MATC_PRECISE float s64 = matc_light_vector[light60].z - s.position.z;
-        MATC_PRECISE float s65 = s62 * s62;
-        MATC_PRECISE float s66 = s63 * s63;
-        MATC_PRECISE float s67 = s65 + s66;
-        MATC_PRECISE float s68 = s64 * s64;
-        MATC_PRECISE float s69 = s67 + s68;
-        MATC_PRECISE float s70 = sqrt(s69);
-        MATC_PRECISE float s71 = matc_divide(1.0, s70);
-        bool b72 = s69 > 0.0;
-        MATC_PRECISE float s73 = s62 * s71;
-        MATC_PRECISE float s74 = b72 ? s73 : 0.0;
-        MATC_PRECISE float s75 = s63 * s71;
-        MATC_PRECISE float s76 = b72 ? s75 : 0.0;
-        MATC_PRECISE float s77 = s64 * s71;
-        MATC_PRECISE float s78 = b72 ? s77 : 0.0;
-        MATC_PRECISE float s79 = matc_divide(1.0, s69);
-        MATC_PRECISE float s80 = b72 ? s79 : 0.0;
-        MATC_PRECISE float s81 = b61 ? matc_light_vector[light60].x : s74;
-        MATC_PRECISE float s82 = b61 ? matc_light_vector[light60].y : s76;
-        MATC_PRECISE float s83 = b61 ? matc_light_vector[light60].z : s78;
-        MATC_PRECISE float s84 = b61 ? 1.0 : s80;
-        MATC_PRECISE float s85 = s1 * s81;
-        MATC_PRECISE float s86 = s2 * s82;
-        MATC_PRECISE float s87 = s85 + s86;
-        MATC_PRECISE float s88 = s3 * s83;
-        MATC_PRECISE float s89 = s87 + s88;
-        MATC_PRECISE float s90 = matc_relu(s89);
-        MATC_PRECISE float s91 = 0.0 * s90;
-        MATC_PRECISE float s92 = 1.0 + s89;
-        MATC_PRECISE float s93 = 1.0 * s92;
-        MATC_PRECISE float s94 = s93 * 0.25;
-        MATC_PRECISE float s95 = s91 + s94;
-        MATC_PRECISE float s96 = s95 * s84;
-        MATC_PRECISE float s97 = matc_light_color[light60].x * s96;
-        MATC_PRECISE float s98 = matc_light_color[light60].y * s96;
-        MATC_PRECISE float s99 = matc_light_color[light60].z * s96;
-        s57 = s57 + s97;
-        s58 = s58 + s98;
-        s59 = s59 + s99;
+    MATC_PRECISE vec3 v48;
+    if (matc_env_kind == 0) {
+        v48 = matc_env_color;
     }
-    MATC_PRECISE vec3 v100 = matc_irradiance(vec3(s1, s2, s3), 1.0);
-    MATC_PRECISE float s101 = s57 + v100.x;
-    MATC_PRECISE float s102 = s58 + v100.y;
-    MATC_PRECISE float s103 = s59 + v100.z;
-    MATC_PRECISE vec3 t104 = vec3(s101, s102, s103);
-    MATC_PRECISE float s105 = t56.x + t104.x;
-    MATC_PRECISE float s106 = t56.y + t104.y;
-    MATC_PRECISE float s107 = t56.z + t104.z;
-    MATC_PRECISE vec3 t108 = vec3(s105, s106, s107);   // backs
-    MATC_PRECISE vec3 t109 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
-    MATC_PRECISE float s110 = t109.x * 2.0;
-    MATC_PRECISE float s111 = t109.y * 2.0;
-    MATC_PRECISE vec3 t112 = vec3(s110, s111, 0.0);
-    MATC_PRECISE vec3 v113 = matc_sample(matc_bitmap_4, t112.x, t112.y, false, ivec3(0, 1, 2));
-    MATC_PRECISE float s114 = matc_minimum(v113.x, 0.5);
-    MATC_PRECISE float s115 = matc_minimum(v113.y, 0.5);
-    MATC_PRECISE float s116 = matc_minimum(v113.z, 0.5);
-    MATC_PRECISE vec3 t117 = vec3(s114, s115, s116);
-    MATC_PRECISE float s118 = t108.x * t117.x;
-    MATC_PRECISE float s119 = t108.y * t117.y;
-    MATC_PRECISE float s120 = t108.z * t117.z;
-    MATC_PRECISE vec3 t121 = vec3(s118, s119, s120);
-    return t121;
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s49 = s3 * 1.0;
+        MATC_PRECISE float s50 = s49 * 0.6666667;
+        MATC_PRECISE float s51 = 1.0 + s50;
+        MATC_PRECISE float s52 = s51 * 0.5;
+        MATC_PRECISE float s53 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s54 = s53 * s52;
+        MATC_PRECISE float s55 = matc_env_ground.x + s54;
+        MATC_PRECISE float s56 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s57 = s56 * s52;
+        MATC_PRECISE float s58 = matc_env_ground.y + s57;
+        MATC_PRECISE float s59 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s60 = s59 * s52;
+        MATC_PRECISE float s61 = matc_env_ground.z + s60;
+        v48 = vec3(s55, s58, s61);
+    }
+    else {
+        v48 = matc_env_irradiance;
+    }
+    MATC_PRECISE float s62 = 0.0 + v48.x;
+    MATC_PRECISE float s63 = 0.0 + v48.y;
+    MATC_PRECISE float s64 = 0.0 + v48.z;
+    MATC_PRECISE vec3 t65 = vec3(s62, s63, s64);
+    MATC_PRECISE float s66 = t47.x + t65.x;
+    MATC_PRECISE float s67 = t47.y + t65.y;
+    MATC_PRECISE float s68 = t47.z + t65.z;
+    MATC_PRECISE vec3 t69 = vec3(s66, s67, s68);
+    MATC_PRECISE float s70 = 0.0;
+    MATC_PRECISE float s71 = 0.0;
+    MATC_PRECISE float s72 = 0.0;
+    for (int light73 = 0; light73 < matc_light_count && light73 < 8; light73++) {
+        bool b74 = matc_light_vector[light73].w == 0.0;
+        MATC_PRECISE float s75 = matc_light_vector[light73].x - s.position.x;
+        MATC_PRECISE float s76 = matc_light_vector[light73].y - s.position.y;
+        MATC_PRECISE float s77 = matc_light_vector[light73].z - s.position.z;
+        MATC_PRECISE float s78 = s75 * s75;
+        MATC_PRECISE float s79 = s76 * s76;
+        MATC_PRECISE float s80 = s78 + s79;
+        MATC_PRECISE float s81 = s77 * s77;
+        MATC_PRECISE float s82 = s80 + s81;
+        MATC_PRECISE float s83 = sqrt(s82);
+        MATC_PRECISE float s84 = matc_divide(1.0, s83);
+        bool b85 = s82 > 0.0;
+        MATC_PRECISE float s86 = s75 * s84;
+        MATC_PRECISE float s87 = b85 ? s86 : 0.0;
+        MATC_PRECISE float s88 = s76 * s84;
+        MATC_PRECISE float s89 = b85 ? s88 : 0.0;
+        MATC_PRECISE float s90 = s77 * s84;
+        MATC_PRECISE float s91 = b85 ? s90 : 0.0;
+        MATC_PRECISE float s92 = matc_divide(1.0, s82);
+        MATC_PRECISE float s93 = b85 ? s92 : 0.0;
+        MATC_PRECISE float s94 = b74 ? matc_light_vector[light73].x : s87;
+        MATC_PRECISE float s95 = b74 ? matc_light_vector[light73].y : s89;
+        MATC_PRECISE float s96 = b74 ? matc_light_vector[light73].z : s91;
+        MATC_PRECISE float s97 = b74 ? 1.0 : s93;
+        MATC_PRECISE float s98 = s1 * s94;
+        MATC_PRECISE float s99 = s2 * s95;
+        MATC_PRECISE float s100 = s98 + s99;
+        MATC_PRECISE float s101 = s3 * s96;
+        MATC_PRECISE float s102 = s100 + s101;
+        MATC_PRECISE float s103 = matc_relu(s102);
+        MATC_PRECISE float s104 = 0.0 * s103;
+        MATC_PRECISE float s105 = 1.0 + s102;
+        MATC_PRECISE float s106 = 1.0 * s105;
+        MATC_PRECISE float s107 = s106 * 0.25;
+        MATC_PRECISE float s108 = s104 + s107;
+        MATC_PRECISE float s109 = s108 * s97;
+        MATC_PRECISE float s110 = matc_light_color[light73].x * s109;
+        MATC_PRECISE float s111 = matc_light_color[light73].y * s109;
+        MATC_PRECISE float s112 = matc_light_color[light73].z * s109;
+        s70 = s70 + s110;
+        s71 = s71 + s111;
+        s72 = s72 + s112;
+    }
+    MATC_PRECISE vec3 v113;
+    if (matc_env_kind == 0) {
+        v113 = matc_env_color;
+    }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s114 = s3 * 0.5;
+        MATC_PRECISE float s115 = s114 * 0.6666667;
+        MATC_PRECISE float s116 = 1.0 + s115;
+        MATC_PRECISE float s117 = s116 * 0.5;
+        MATC_PRECISE float s118 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s119 = s118 * s117;
+        MATC_PRECISE float s120 = matc_env_ground.x + s119;
+        MATC_PRECISE float s121 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s122 = s121 * s117;
+        MATC_PRECISE float s123 = matc_env_ground.y + s122;
+        MATC_PRECISE float s124 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s125 = s124 * s117;
+        MATC_PRECISE float s126 = matc_env_ground.z + s125;
+        v113 = vec3(s120, s123, s126);
+    }
+    else {
+        v113 = matc_env_irradiance;
+    }
+    MATC_PRECISE float s127 = s70 + v113.x;
+    MATC_PRECISE float s128 = s71 + v113.y;
+    MATC_PRECISE float s129 = s72 + v113.z;
+    MATC_PRECISE vec3 t130 = vec3(s127, s128, s129);
+    MATC_PRECISE float s131 = t69.x + t130.x;
+    MATC_PRECISE float s132 = t69.y + t130.y;
+    MATC_PRECISE float s133 = t69.z + t130.z;
+    MATC_PRECISE vec3 t134 = vec3(s131, s132, s133);   // backs
+    MATC_PRECISE vec3 t135 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
+    MATC_PRECISE float s136 = t135.x * 2.0;
+    MATC_PRECISE float s137 = t135.y * 2.0;
+    MATC_PRECISE vec3 t138 = vec3(s136, s137, 0.0);
+    MATC_PRECISE vec3 v139 = matc_sample(matc_bitmap_4, t138.x, t138.y, false, ivec3(0, 1, 2));
+    MATC_PRECISE float s140 = matc_minimum(v139.x, 0.5);
+    MATC_PRECISE float s141 = matc_minimum(v139.y, 0.5);
+    MATC_PRECISE float s142 = matc_minimum(v139.z, 0.5);
+    MATC_PRECISE vec3 t143 = vec3(s140, s141, s142);
+    MATC_PRECISE float s144 = t134.x * t143.x;
+    MATC_PRECISE float s145 = t134.y * t143.y;
+    MATC_PRECISE float s146 = t134.z * t143.z;
+    MATC_PRECISE vec3 t147 = vec3(s144, s145, s146);
+    return t147;
 }
 
 vec3 matc_every_fragment_displacement_front(MatcSurface s)

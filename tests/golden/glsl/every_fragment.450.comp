@@ -160,21 +160,6 @@ vec3 matc_sample(sampler2D img, float u, float v, bool filtered, ivec3 comps)
                 comps.z < 0 ? 0.0 : t[comps.z]);
 }
 
-// Ambient light at normal n: the environment's cosine-weighted mean over the
-// hemisphere (exact for uniform and sky; precomputed for an image).
-vec3 matc_irradiance(vec3 n, float f)
-{
-    if (matc_env_kind == 0)
-        return matc_env_color;
-    if (matc_env_kind == 1) {
-        MATC_PRECISE float nz = n.z * (1.0 - f * 0.5);
-        MATC_PRECISE float t = (1.0 + nz * 0.6666667) * 0.5;
-        MATC_PRECISE vec3 r = matc_env_ground + (matc_env_zenith - matc_env_ground) * t;
-        return r;
-    }
-    return matc_env_irradiance;
-}
-
 // fmod(x, 256), in (-256, 256), exactly, as noise.wrap: for a power of
 // two it is x - 256 * trunc(x / 256), every step exact (GLSL's mod() is not
 // fmod: it rounds, and its result has the sign of y).
@@ -531,76 +516,120 @@ vec3 matc_every_fragment_color_front(MatcSurface s)
         s218 = s218 + s258;
     }
     MATC_PRECISE vec3 t259 = vec3(s216, s217, s218);
-    MATC_PRECISE vec3 v260 = matc_irradiance(s.normal, 0.5);
-    MATC_PRECISE float s261 = 0.0 + v260.x;
-    MATC_PRECISE float s262 = 0.0 + v260.y;
-    MATC_PRECISE float s263 = 0.0 + v260.z;
-    MATC_PRECISE vec3 t264 = vec3(s261, s262, s263);
-    MATC_PRECISE float s265 = t259.x + t264.x;
-    MATC_PRECISE float s266 = t259.y + t264.y;
-    MATC_PRECISE float s267 = t259.z + t264.z;
-    MATC_PRECISE vec3 t268 = vec3(s265, s266, s267);
-    MATC_PRECISE float s269 = 0.0;
-    MATC_PRECISE float s270 = 0.0;
-    MATC_PRECISE float s271 = 0.0;
-    for (int light272 = 0; light272 < matc_light_count && light272 < 8; light272++) {
-        bool b273 = matc_light_vector[light272].w == 0.0;
-        MATC_PRECISE float s274 = matc_light_vector[light272].x - s.position.x;
-        MATC_PRECISE float s275 = matc_light_vector[light272].y - s.position.y;
-        MATC_PRECISE float s276 = matc_light_vector[light272].z - s.position.z;
-        MATC_PRECISE float s277 = s274 * s274;
-        MATC_PRECISE float s278 = s275 * s275;
-        MATC_PRECISE float s279 = s277 + s278;
-        MATC_PRECISE float s280 = s276 * s276;
-        MATC_PRECISE float s281 = s279 + s280;
-        MATC_PRECISE float s282 = sqrt(s281);
-        MATC_PRECISE float s283 = matc_divide(1.0, s282);
-        bool b284 = s281 > 0.0;
-        MATC_PRECISE float s285 = s274 * s283;
-        MATC_PRECISE float s286 = b284 ? s285 : 0.0;
-        MATC_PRECISE float s287 = s275 * s283;
-        MATC_PRECISE float s288 = b284 ? s287 : 0.0;
-        MATC_PRECISE float s289 = s276 * s283;
-        MATC_PRECISE float s290 = b284 ? s289 : 0.0;
-        MATC_PRECISE float s291 = matc_divide(1.0, s281);
-        MATC_PRECISE float s292 = b284 ? s291 : 0.0;
-        MATC_PRECISE float s293 = b273 ? matc_light_vector[light272].x : s286;
-        MATC_PRECISE float s294 = b273 ? matc_light_vector[light272].y : s288;
-        MATC_PRECISE float s295 = b273 ? matc_light_vector[light272].z : s290;
-        MATC_PRECISE float s296 = b273 ? 1.0 : s292;
-        MATC_PRECISE float s297 = s.normal.x * s293;
-        MATC_PRECISE float s298 = s.normal.y * s294;
-        MATC_PRECISE float s299 = s297 + s298;
-        MATC_PRECISE float s300 = s.normal.z * s295;
-        MATC_PRECISE float s301 = s299 + s300;
-        MATC_PRECISE float s302 = matc_relu(s301);
-        MATC_PRECISE float s303 = 0.75 * s302;
-        MATC_PRECISE float s304 = 1.0 + s301;
-        MATC_PRECISE float s305 = 0.25 * s304;
-        MATC_PRECISE float s306 = s305 * 0.25;
-        MATC_PRECISE float s307 = s303 + s306;
-        MATC_PRECISE float s308 = s307 * s296;
-        MATC_PRECISE float s309 = matc_light_color[light272].x * s308;
-        MATC_PRECISE float s310 = matc_light_color[light272].y * s308;
-        MATC_PRECISE float s311 = matc_light_color[light272].z * s308;
-        s269 = s269 + s309;
-        s270 = s270 + s310;
-        s271 = s271 + s311;
+    MATC_PRECISE vec3 v260;
+    if (matc_env_kind == 0) {
+        v260 = matc_env_color;
     }
-    MATC_PRECISE vec3 v312 = matc_irradiance(s.normal, 0.25);
-    MATC_PRECISE float s313 = s269 + v312.x;
-    MATC_PRECISE float s314 = s270 + v312.y;
-    MATC_PRECISE float s315 = s271 + v312.z;
-    MATC_PRECISE vec3 t316 = vec3(s313, s314, s315);
-    MATC_PRECISE float s317 = t268.x + t316.x;
-    MATC_PRECISE float s318 = t268.y + t316.y;
-    MATC_PRECISE float s319 = t268.z + t316.z;
-    MATC_PRECISE vec3 t320 = vec3(s317, s318, s319);   // lights
-    MATC_PRECISE float s321 = t215.x * t320.x;
-    MATC_PRECISE float s322 = t215.y * t320.y;
-    MATC_PRECISE float s323 = t215.z * t320.z;
-    MATC_PRECISE vec3 t324 = vec3(s321, s322, s323);
-    return t324;
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s261 = s.normal.z * 0.75;
+        MATC_PRECISE float s262 = s261 * 0.6666667;
+        MATC_PRECISE float s263 = 1.0 + s262;
+        MATC_PRECISE float s264 = s263 * 0.5;
+        MATC_PRECISE float s265 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s266 = s265 * s264;
+        MATC_PRECISE float s267 = matc_env_ground.x + s266;
+        MATC_PRECISE float s268 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s269 = s268 * s264;
+        MATC_PRECISE float s270 = matc_env_ground.y + s269;
+        MATC_PRECISE float s271 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s272 = s271 * s264;
+        MATC_PRECISE float s273 = matc_env_ground.z + s272;
+        v260 = vec3(s267, s270, s273);
+    }
+    else {
+        v260 = matc_env_irradiance;
+    }
+    MATC_PRECISE float s274 = 0.0 + v260.x;
+    MATC_PRECISE float s275 = 0.0 + v260.y;
+    MATC_PRECISE float s276 = 0.0 + v260.z;
+    MATC_PRECISE vec3 t277 = vec3(s274, s275, s276);
+    MATC_PRECISE float s278 = t259.x + t277.x;
+    MATC_PRECISE float s279 = t259.y + t277.y;
+    MATC_PRECISE float s280 = t259.z + t277.z;
+    MATC_PRECISE vec3 t281 = vec3(s278, s279, s280);
+    MATC_PRECISE float s282 = 0.0;
+    MATC_PRECISE float s283 = 0.0;
+    MATC_PRECISE float s284 = 0.0;
+    for (int light285 = 0; light285 < matc_light_count && light285 < 8; light285++) {
+        bool b286 = matc_light_vector[light285].w == 0.0;
+        MATC_PRECISE float s287 = matc_light_vector[light285].x - s.position.x;
+        MATC_PRECISE float s288 = matc_light_vector[light285].y - s.position.y;
+        MATC_PRECISE float s289 = matc_light_vector[light285].z - s.position.z;
+        MATC_PRECISE float s290 = s287 * s287;
+        MATC_PRECISE float s291 = s288 * s288;
+        MATC_PRECISE float s292 = s290 + s291;
+        MATC_PRECISE float s293 = s289 * s289;
+        MATC_PRECISE float s294 = s292 + s293;
+        MATC_PRECISE float s295 = sqrt(s294);
+        MATC_PRECISE float s296 = matc_divide(1.0, s295);
+        bool b297 = s294 > 0.0;
+        MATC_PRECISE float s298 = s287 * s296;
+        MATC_PRECISE float s299 = b297 ? s298 : 0.0;
+        MATC_PRECISE float s300 = s288 * s296;
+        MATC_PRECISE float s301 = b297 ? s300 : 0.0;
+        MATC_PRECISE float s302 = s289 * s296;
+        MATC_PRECISE float s303 = b297 ? s302 : 0.0;
+        MATC_PRECISE float s304 = matc_divide(1.0, s294);
+        MATC_PRECISE float s305 = b297 ? s304 : 0.0;
+        MATC_PRECISE float s306 = b286 ? matc_light_vector[light285].x : s299;
+        MATC_PRECISE float s307 = b286 ? matc_light_vector[light285].y : s301;
+        MATC_PRECISE float s308 = b286 ? matc_light_vector[light285].z : s303;
+        MATC_PRECISE float s309 = b286 ? 1.0 : s305;
+        MATC_PRECISE float s310 = s.normal.x * s306;
+        MATC_PRECISE float s311 = s.normal.y * s307;
+        MATC_PRECISE float s312 = s310 + s311;
+        MATC_PRECISE float s313 = s.normal.z * s308;
+        MATC_PRECISE float s314 = s312 + s313;
+        MATC_PRECISE float s315 = matc_relu(s314);
+        MATC_PRECISE float s316 = 0.75 * s315;
+        MATC_PRECISE float s317 = 1.0 + s314;
+        MATC_PRECISE float s318 = 0.25 * s317;
+        MATC_PRECISE float s319 = s318 * 0.25;
+        MATC_PRECISE float s320 = s316 + s319;
+        MATC_PRECISE float s321 = s320 * s309;
+        MATC_PRECISE float s322 = matc_light_color[light285].x * s321;
+        MATC_PRECISE float s323 = matc_light_color[light285].y * s321;
+        MATC_PRECISE float s324 = matc_light_color[light285].z * s321;
+        s282 = s282 + s322;
+        s283 = s283 + s323;
+        s284 = s284 + s324;
+    }
+    MATC_PRECISE vec3 v325;
+    if (matc_env_kind == 0) {
+        v325 = matc_env_color;
+    }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s326 = s.normal.z * 0.875;
+        MATC_PRECISE float s327 = s326 * 0.6666667;
+        MATC_PRECISE float s328 = 1.0 + s327;
+        MATC_PRECISE float s329 = s328 * 0.5;
+        MATC_PRECISE float s330 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s331 = s330 * s329;
+        MATC_PRECISE float s332 = matc_env_ground.x + s331;
+        MATC_PRECISE float s333 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s334 = s333 * s329;
+        MATC_PRECISE float s335 = matc_env_ground.y + s334;
+        MATC_PRECISE float s336 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s337 = s336 * s329;
+        MATC_PRECISE float s338 = matc_env_ground.z + s337;
+        v325 = vec3(s332, s335, s338);
+    }
+    else {
+        v325 = matc_env_irradiance;
+    }
+    MATC_PRECISE float s339 = s282 + v325.x;
+    MATC_PRECISE float s340 = s283 + v325.y;
+    MATC_PRECISE float s341 = s284 + v325.z;
+    MATC_PRECISE vec3 t342 = vec3(s339, s340, s341);
+    MATC_PRECISE float s343 = t281.x + t342.x;
+    MATC_PRECISE float s344 = t281.y + t342.y;
+    MATC_PRECISE float s345 = t281.z + t342.z;
+    MATC_PRECISE vec3 t346 = vec3(s343, s344, s345);   // lights
+    MATC_PRECISE float s347 = t215.x * t346.x;
+    MATC_PRECISE float s348 = t215.y * t346.y;
+    MATC_PRECISE float s349 = t215.z * t346.z;
+    MATC_PRECISE vec3 t350 = vec3(s347, s348, s349);
+    return t350;
 }
 
 layout(local_size_x = 8, local_size_y = 8) in;
