@@ -228,3 +228,17 @@ def parse_environment(text: str) -> Environment:
     if sep and len(kind) > 1:
         raise _usage(f"--environment '{text}': expected uniform:R,G,B, sky:R,G,B:R,G,B or image:FILE")
     return Environment("image", file=text)
+
+
+def bake_directions(context: BakeContext, side: str) -> tuple[Vec3, Vec3, Vec3]:
+    """(normal, eye, view) of the bake plane in float64, which the evaluator's
+    plane_points and the GLSL compute form both round once to float32: on the
+    back side the plane is seen from behind, so normal and eye are flipped."""
+    normal = normalize(context.normal, "normal")
+    eye = normalize(context.view, "view direction")
+    if side == "back":
+        normal = tuple(-c for c in normal)
+        eye = tuple(-c for c in eye)
+    axes = eye_frame(eye, context.up)
+    view = tuple(sum(normal[i] * axis[i] for i in range(3)) for axis in axes)
+    return normal, eye, view

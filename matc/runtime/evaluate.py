@@ -59,7 +59,7 @@ from typing import Mapping, Optional
 
 import numpy as np
 
-from matc.runtime.context import BakeContext, eye_frame, normalize
+from matc.runtime.context import BakeContext, bake_directions, normalize
 from matc.diagnostics import Diagnostic, MatcError, diag
 from matc.display import display
 from matc.limits import MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, MAX_ROW_SAMPLES, MAX_SAMPLES
@@ -571,13 +571,7 @@ def plane_points(width: int, height: int, *, context: Optional[BakeContext] = No
     nr = y1 - y0
     u = np.broadcast_to(xs[None, :, None, :], (nr, width, k, k)).reshape(-1).astype(dt)
     v = np.broadcast_to(1.0 - ys[:, None, :, None], (nr, width, k, k)).reshape(-1).astype(dt)
-    normal = normalize(context.normal, "normal")
-    eye = normalize(context.view, "view direction")
-    if side == "back":
-        normal = tuple(-c for c in normal)
-        eye = tuple(-c for c in eye)
-    ex, ey, ez = eye_frame(eye, context.up)
-    view = tuple(sum(normal[i] * axis[i] for i in range(3)) for axis in (ex, ey, ez))
+    normal, eye, view = bake_directions(context, side)
     zero = dt.type(0.0)
     return {"u": u, "v": v, "position": (u, v, zero),
             "normal": tuple(dt.type(c) for c in normal), "eye": tuple(dt.type(c) for c in eye),

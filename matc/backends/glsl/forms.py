@@ -15,6 +15,7 @@ from matc.backends.glsl.literals import const_value, vec3_literal
 from matc.backends.glsl.names import comment_text, function_name, layer_field
 from matc.backends.glsl.scene import Needs, usage_error
 from matc.diagnostics import MatcError, diag
+from matc.runtime.context import bake_directions
 from matc.ir.fragments import Program
 
 VERSIONS = ("330", "450")
@@ -217,21 +218,6 @@ def _layer_expr(source, layer: str) -> str:
         return vec3_literal(source * 3 if len(source) == 1 else source)
     return {"u": "vec3(u)", "v": "vec3(v)", "x": "vec3(s.position.x)", "y": "vec3(s.position.y)",
             "z": "vec3(s.position.z)", "position": "s.position", "normal": "s.normal"}[source]
-
-
-def bake_directions(context, side: str):
-    """(normal, eye, view) of the bake plane, as evaluate.plane_points computes
-    them (float64, then float32 in the shader): on the back side the plane is
-    seen from behind, so normal and eye are flipped."""
-    from matc.runtime.context import eye_frame, normalize
-    normal = normalize(context.normal, "normal")
-    eye = normalize(context.view, "view direction")
-    if side == "back":
-        normal = tuple(-c for c in normal)
-        eye = tuple(-c for c in eye)
-    axes = eye_frame(eye, context.up)
-    view = tuple(sum(normal[i] * axis[i] for i in range(3)) for axis in axes)
-    return normal, eye, view
 
 
 def _compute_main(members, functions, needs, context, side):
