@@ -393,10 +393,9 @@ class _Evaluator(NoiseMath):
     def env_ground(self):
         return self.cvec(self.ctx.environment.ground)
 
-    def env_image(self, u, v):
+    def env_bitmap(self):
         img = load_image(self.ctx.environment.file or "")
-        return self.sample(img, (0, 1, 2) if img.pixels.shape[2] >= 3 else (0, 0, 0), u, v, True,
-                           clamp_v=True)
+        return img, ((0, 1, 2) if img.pixels.shape[2] >= 3 else (0, 0, 0))
 
     def env_mean(self):
         """The image's cosine-weighted mean, in float64, rounded once."""
@@ -415,56 +414,20 @@ class _Evaluator(NoiseMath):
     def asin(x):
         return np.arcsin(x)
 
-    def sample(self, img: Image, chans, u, v, filtered: bool, clamp_v: bool = False):
-        """Bitmap look-up at (u, v): u rightwards, v upwards, repeat wrap (v
-        clamps instead when ``clamp_v``); bilinear between texel centres when
-        ``filtered``, else the nearest texel.  NaN/inf coordinates give NaN."""
-        dt, zero, one = self.dt, self.c(0.0), self.c(1.0)
-        u, v = np.broadcast_arrays(self.arr(u), self.arr(v))
-        ok = np.isfinite(u) & np.isfinite(v)
-        u, v = np.where(ok, u, zero), np.where(ok, v, zero)
-        fu = u - np.floor(u)
-        fu = np.where(fu >= one, zero, fu)
-        if clamp_v:
-            fv = np.clip(v, zero, one)
-        else:
-            fv = v - np.floor(v)
-            fv = np.where(fv >= one, zero, fv)
-        H, W = img.height, img.width
-        planes = [img.pixels[..., c].astype(dt, copy=False) for c in range(img.pixels.shape[2])]
-        if not filtered:
-            ix = np.minimum(np.floor(fu * self.c(W)).astype(np.int64), W - 1)
-            iy = np.minimum(np.floor(fv * self.c(H)).astype(np.int64), H - 1)
-            row = H - 1 - iy
-            out = tuple(planes[c][row, ix] if c is not None else zero for c in chans)
-        else:
-            x = fu * self.c(W) - self.c(0.5)
-            y = fv * self.c(H) - self.c(0.5)
-            x0, y0 = np.floor(x), np.floor(y)
-            tx, ty = x - x0, y - y0
-            ix0 = x0.astype(np.int64) % W
-            ix1 = (ix0 + 1) % W
-            if clamp_v:
-                iy0 = np.clip(y0.astype(np.int64), 0, H - 1)
-                iy1 = np.clip(y0.astype(np.int64) + 1, 0, H - 1)
-            else:
-                iy0 = y0.astype(np.int64) % H
-                iy1 = (iy0 + 1) % H
-            r0, r1 = H - 1 - iy0, H - 1 - iy1
-            out = []
-            for c in chans:
-                if c is None:
-                    out.append(zero)
-                    continue
-                p = planes[c]
-                a = p[r0, ix0] * (one - tx) + p[r0, ix1] * tx
-                b = p[r1, ix0] * (one - tx) + p[r1, ix1] * tx
-                out.append(a * (one - ty) + b * ty)
-            out = tuple(out)
-        nan = self.c(np.nan)
-        return tuple(np.where(ok, o, nan) for o in out)
+    @staticmethod
+    def image_size(img: Image):
+        return img.width, img.height
 
-    def texture(self, frag: Texture, u, v):
+    def texel(self, img: Image, channel: int, row, column):
+        key = ("planes", id(img))
+        planes = self._cache.get(key)
+        if planes is None:
+            planes = self._cache[key] = [img.pixels[..., c].astype(self.dt, copy=False)
+                                         for c in range(img.pixels.shape[2])]
+        return planes[channel][row, column]
+
+    def bitmap(self, frag: Texture):
+        """The bound image of ``frag``'s bitmap node, and the channel each layer reads."""
         if frag.bitmap not in self.ctx.bitmaps:
             raise MatcError([diag("E700", f"the material reads bitmap node {frag.bitmap}, which the bake "
                                           f"context lacks; bind an image with --bitmap {frag.bitmap}=FILE",
@@ -480,7 +443,7 @@ class _Evaluator(NoiseMath):
                 raise MatcError([diag("E700", f"bitmap node {frag.bitmap} ({img.path}) has no layer '{layer}'",
                                       frag.span)])
             chans.append(c)
-        return self.sample(img, chans, u, v, bool(frag.filtered))
+        return img, tuple(chans)
 
     def animation(self, label: str):
         return self.cvec(self.ctx.animation(label))

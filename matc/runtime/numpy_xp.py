@@ -37,6 +37,33 @@ class NumpyMath:
         return np.sqrt(a)
 
     @staticmethod
+    def floor(a):
+        return np.floor(a)
+
+    @staticmethod
+    def isfinite(a):
+        return np.isfinite(a)
+
+    @staticmethod
+    def to_int(a):
+        return np.asarray(a).astype(np.int64)
+
+    def to_float(self, n: int):
+        return self.dtype.type(n)
+
+    @staticmethod
+    def imin(a, b):
+        return np.minimum(a, b)
+
+    @staticmethod
+    def imod(a, b):
+        return np.mod(a, b)
+
+    @staticmethod
+    def iclamp(a, low, high):
+        return np.clip(a, low, high)
+
+    @staticmethod
     def where(cond, a, b):
         return np.where(cond, a, b)
 

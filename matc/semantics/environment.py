@@ -4,9 +4,10 @@ gives at a normal: read by light, reflection and transparency.
 The environment is the scene's: ``xp.by_environment(uniform=, sky=, image=)``
 takes the branch of the scene's kind (the evaluator knows it; a shader
 branches on a uniform, so an engine may change it), and ``xp.env_color()``,
-``env_zenith()``, ``env_ground()``, ``env_image(u, v)`` (the bilinear look-up
-of the equirectangular image, v clamped) and ``env_mean()`` (its
-cosine-weighted mean, computed once per image) are its values.
+``env_zenith()``, ``env_ground()``, ``env_bitmap()`` (the equirectangular
+image and its RGB channels, looked up bilinearly with v clamped) and
+``env_mean()`` (its cosine-weighted mean, computed once per image) are its
+values.
 
 A sky is linear in z between ground (-z) and zenith (+z), so its irradiance is
 exact: a + b * (2/3) n.z; random normals (falloff f) average n to n * (1 - f/2).
@@ -16,6 +17,8 @@ asin(z) / pi.
 from __future__ import annotations
 
 import math
+
+from matc.semantics.bitmap import lookup
 
 
 def _sky(xp, t):
@@ -34,7 +37,7 @@ def seen(xp, d):
     return xp.by_environment(
         uniform=xp.env_color,
         sky=lambda: _sky(xp, (xp.const(1.0) + d[2]) * xp.const(0.5)),
-        image=lambda: xp.env_image(*_equirectangular(xp, d)))
+        image=lambda: lookup(xp, *xp.env_bitmap(), *_equirectangular(xp, d), filtered=True, clamp_v=True))
 
 
 def irradiance(xp, n, falloff):

@@ -2,13 +2,15 @@
 hands in, read through the namespace.
 
 A geometry channel whose layer name is empty is 0.  A texture looks its
-bitmap up at the mapping's (x, y) = (u, v); which image channel a layer name
-reads is the namespace's to resolve (the evaluator knows the image, a shader
-knows only its RGBA sampler).
+bitmap up (matc.semantics.bitmap) at the mapping's (x, y) = (u, v); which
+image channel a layer name reads is the namespace's ``bitmap(frag)`` to
+resolve (the evaluator knows the image, a shader knows only its RGBA
+sampler).
 """
 from __future__ import annotations
 
 from matc.ir.fragments import Animation, Geometry, Texture, View
+from matc.semantics.bitmap import lookup
 from matc.semantics.xp import BLACK
 
 
@@ -23,7 +25,8 @@ def geometry_value(xp, frag: Geometry, inputs):
 
 def texture_value(xp, frag: Texture, inputs):
     m = inputs.get("mapping", BLACK)
-    return xp.texture(frag, m[0], m[1])
+    image, channels = xp.bitmap(frag)
+    return lookup(xp, image, channels, m[0], m[1], bool(frag.filtered), clamp_v=False)
 
 
 def animation_value(xp, frag: Animation, inputs):

@@ -5,8 +5,7 @@ noise tables, which are written from matc.semantics.noise_tables.
 A file may start with ``// needs: a b``: the helpers it calls, which are
 emitted before it.  Helpers spell out what GLSL's built-ins leave open (``min``
 with NaN, the sign of zero) and what compilers fold wrongly (``x / 0.0``), and
-hold the scene's look-ups (bitmaps, the environment) and the lattice walks of
-noise: the parts of the namespace (matc.semantics.xp) that are not arithmetic.
+hold the environment's atan2 and asin kernels and the lattice walks of noise.
 """
 from __future__ import annotations
 
@@ -17,8 +16,8 @@ from matc.backends.glsl.literals import float_literal
 from matc.semantics import noise_tables as nt
 
 #: every helper, in emission order (each after those it needs)
-ORDER = ("noise_tables", "divide", "minimum", "maximum", "relu", "sample4", "sample", "trig",
-         "noise", "perlin", "point", "noise_at")
+ORDER = ("noise_tables", "divide", "minimum", "maximum", "relu", "trig", "noise", "perlin", "point",
+         "noise_at")
 
 
 class Helper(NamedTuple):

@@ -14,6 +14,7 @@ declare the uniforms they read; the scene's loops (lights) and branches
 from __future__ import annotations
 
 import contextlib
+import math
 
 from matc.backends.glsl import scene
 from matc.backends.glsl.literals import float_literal, to_float32, vec3_literal
@@ -21,7 +22,7 @@ from matc.backends.glsl.names import animation_uniform, bitmap_sampler, comment_
 from matc.semantics.lighting import point_light
 from matc.semantics.xp import SCALAR
 
-_PREFIX = {"float": "MATC_PRECISE float s", "int": "int i", "bool": "bool b"}
+_PREFIX = {"float": "MATC_PRECISE float s", "int": "int i", "bool": "bool b", "vec4": "MATC_PRECISE vec4 f"}
 
 
 class Expr:
@@ -74,10 +75,16 @@ class Expr:
     def __eq__(self, o):
         return self.rec.binary("==", self, o)
 
+    def __and__(self, o):
+        return self.rec.binary("&&", self, o)
 
-_FOLD = {"+": lambda a, b: a + b, "-": lambda a, b: a - b, "*": lambda a, b: a * b,
+    def __rand__(self, o):
+        return self.rec.binary("&&", o, self)
+
+
+_FOLD = {"%": lambda a, b: a % b, "+": lambda a, b: a + b, "-": lambda a, b: a - b, "*": lambda a, b: a * b,
          "<": lambda a, b: a < b, "<=": lambda a, b: a <= b, ">": lambda a, b: a > b,
-         ">=": lambda a, b: a >= b, "==": lambda a, b: a == b}
+         ">=": lambda a, b: a >= b, "==": lambda a, b: a == b, "&&": lambda a, b: a and b}
 
 
 class Recorder:
@@ -146,7 +153,7 @@ class Recorder:
     def binary(self, op: str, a, b) -> Expr:
         kind_hint = a.kind if isinstance(a, Expr) else b.kind
         a, b = self.value(a, kind_hint), self.value(b, kind_hint)
-        kind = "bool" if op in ("<", "<=", ">", ">=", "==") else a.kind
+        kind = "bool" if op in ("<", "<=", ">", ">=", "==", "&&") else a.kind
         if a.value is not None and b.value is not None:
             return self.lit(_FOLD[op](a.value, b.value), kind)
         return self.bind(f"{a.text} {op} {b.text}", kind)
@@ -193,6 +200,31 @@ class Recorder:
 
     def isnan(self, a):
         return self.call("isnan", a, kind="bool", fold=SCALAR.isnan)
+
+    def isfinite(self, a):
+        a = self.value(a)
+        if a.value is not None:
+            return self.lit(math.isfinite(a.value), "bool")
+        return self.bind(f"!(isnan({a.text}) || isinf({a.text}))", "bool")
+
+    def floor(self, a):
+        return self.call("floor", a, fold=lambda x: float(math.floor(x)) if math.isfinite(x) else x)
+
+    def to_int(self, a):
+        return self.call("int", a, kind="int", fold=int)
+
+    def to_float(self, n):
+        return self.call("float", self.value(n, "int"), fold=float)
+
+    def imin(self, a, b):
+        return self.call("min", self.value(a, "int"), self.value(b, "int"), kind="int", fold=min)
+
+    def imod(self, a, b):
+        return self.binary("%", self.value(a, "int"), self.value(b, "int"))
+
+    def iclamp(self, a, low, high):
+        return self.call("clamp", *(self.value(x, "int") for x in (a, low, high)), kind="int",
+                         fold=lambda x, lo, hi: min(max(x, lo), hi))
 
     def where(self, cond, a, b):
         if not isinstance(cond, Expr) or cond.value is not None:
@@ -275,11 +307,9 @@ class Recorder:
     def env_ground(self):
         return tuple(self.leaf(f"matc_env_ground.{c}") for c in "xyz")
 
-    def env_image(self, u, v):
+    def env_bitmap(self):
         scene.environment_uniforms(self.needs, self.context, image=True)
-        self.needs.helper("sample4")
-        u, v = self.value(u), self.value(v)
-        return self.vec3(f"matc_sample4(matc_env_image, {u.text}, {v.text}, true, true).rgb")
+        return "matc_env_image", (0, 1, 2)
 
     def env_mean(self):
         return tuple(self.leaf(f"matc_env_irradiance.{c}") for c in "xyz")
@@ -290,11 +320,12 @@ class Recorder:
     def asin(self, x):
         return self.call("matc_asin", x, helper="trig")
 
-    def texture(self, frag, u, v):
+    def bitmap(self, frag):
+        """The sampler of ``frag``'s bitmap node and the RGBA component each layer reads."""
         comps = []
         for layer in (frag.layer_r, frag.layer_g, frag.layer_b):
             if not layer:
-                comps.append(-1)
+                comps.append(None)
                 continue
             c = scene.BITMAP_COMPONENTS.get(layer.lower())
             if c is None:
@@ -306,12 +337,17 @@ class Recorder:
             self.needs, bitmap_sampler(frag.bitmap), "sampler2D",
             f"bitmap node {frag.bitmap}: RGBA (grey images as R = G = B), row 0 at the top, bound "
             f"as stored; any filter and wrap mode (the shader fetches texels itself)")
-        self.needs.helper("sample")
         self.needs.bitmaps.setdefault(frag.bitmap, None)
-        u, v = self.value(u), self.value(v)
-        sel = ", ".join(str(c) for c in comps)
-        return self.vec3(f"matc_sample({name}, {u.text}, {v.text}, {'true' if frag.filtered else 'false'}, "
-                         f"ivec3({sel}))")
+        return name, tuple(comps)
+
+    def image_size(self, sampler: str):
+        return tuple(self.leaf(f"textureSize({sampler}, 0).{c}", "int") for c in "xy")
+
+    def texel(self, sampler: str, channel: int, row, column):
+        """Texels are fetched (no driver filtering or wrap applies); row 0 is the image's top."""
+        row, column = self.value(row, "int"), self.value(column, "int")
+        fetched = self.bind(f"texelFetch({sampler}, ivec2({column.text}, {row.text}), 0)", "vec4")
+        return self.leaf(f"{fetched.text}.{'xyzw'[channel]}")
 
     def noise(self, base: str, x, y, z):
         self.needs.helper("noise_at")

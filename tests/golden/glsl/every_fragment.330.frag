@@ -101,65 +101,6 @@ float matc_relu(float x)
     return isnan(x) ? x : (x > 0.0 ? x : 0.0);
 }
 
-// Bitmap look-up at (u, v), as evaluate's sample: u rightwards, v upwards,
-// repeat (v clamps when clamp_v), bilinear between texel centres or the
-// nearest texel, texels fetched (so no driver filtering or wrap applies).
-// Image row 0 is the top and sits at texel row 0.  NaN/inf coordinates: NaN.
-vec4 matc_sample4(sampler2D img, float u, float v, bool filtered, bool clamp_v)
-{
-    if (isnan(u) || isinf(u) || isnan(v) || isinf(v))
-        return vec4(uintBitsToFloat(0x7fc00000u));
-    ivec2 size = textureSize(img, 0);
-    int W = size.x, H = size.y;
-    MATC_PRECISE float fu = u - floor(u);
-    if (fu >= 1.0)
-        fu = 0.0;
-    MATC_PRECISE float fv;
-    if (clamp_v) {
-        fv = clamp(v, 0.0, 1.0);
-    } else {
-        fv = v - floor(v);
-        if (fv >= 1.0)
-            fv = 0.0;
-    }
-    if (!filtered) {
-        MATC_PRECISE float sx = fu * float(W), sy = fv * float(H);
-        int ix = min(int(floor(sx)), W - 1);
-        int iy = min(int(floor(sy)), H - 1);
-        return texelFetch(img, ivec2(ix, H - 1 - iy), 0);
-    }
-    MATC_PRECISE float x = fu * float(W) - 0.5;
-    MATC_PRECISE float y = fv * float(H) - 0.5;
-    float x0 = floor(x), y0 = floor(y);
-    MATC_PRECISE float tx = x - x0;
-    MATC_PRECISE float ty = y - y0;
-    int ix0 = (int(x0) + W) % W;        // x0 >= -1: GLSL's % wants operands >= 0
-    int ix1 = (ix0 + 1) % W;
-    int iy0, iy1;
-    if (clamp_v) {
-        iy0 = clamp(int(y0), 0, H - 1);
-        iy1 = clamp(int(y0) + 1, 0, H - 1);
-    } else {
-        iy0 = (int(y0) + H) % H;
-        iy1 = (iy0 + 1) % H;
-    }
-    int r0 = H - 1 - iy0, r1 = H - 1 - iy1;
-    MATC_PRECISE vec4 a = texelFetch(img, ivec2(ix0, r0), 0) * (1.0 - tx) + texelFetch(img, ivec2(ix1, r0), 0) * tx;
-    MATC_PRECISE vec4 b = texelFetch(img, ivec2(ix0, r1), 0) * (1.0 - tx) + texelFetch(img, ivec2(ix1, r1), 0) * tx;
-    MATC_PRECISE vec4 r = a * (1.0 - ty) + b * ty;
-    return r;
-}
-
-// A texture fragment: components of the RGBA bitmap per channel (-1: none, 0).
-vec3 matc_sample(sampler2D img, float u, float v, bool filtered, ivec3 comps)
-{
-    if (isnan(u) || isinf(u) || isnan(v) || isinf(v))
-        return vec3(uintBitsToFloat(0x7fc00000u));
-    vec4 t = matc_sample4(img, u, v, filtered, false);
-    return vec3(comps.x < 0 ? 0.0 : t[comps.x], comps.y < 0 ? 0.0 : t[comps.y],
-                comps.z < 0 ? 0.0 : t[comps.z]);
-}
-
 // fmod(x, 256), in (-256, 256), exactly, as noise.wrap: for a power of
 // two it is x - 256 * trunc(x / 256), every step exact (GLSL's mod() is not
 // fmod: it rounds, and its result has the sign of y).
@@ -368,268 +309,361 @@ vec3 matc_every_fragment_color_front(MatcSurface s)
     MATC_PRECISE float s113 = t29.x * 2.0;
     MATC_PRECISE float s114 = t29.y * 2.0;
     MATC_PRECISE vec3 t115 = vec3(s113, s114, 0.0);
-    MATC_PRECISE vec3 v116 = matc_sample(matc_bitmap_4, t115.x, t115.y, false, ivec3(0, 1, 2));
-    MATC_PRECISE float s117 = v116.x * 0.5;
-    MATC_PRECISE float s118 = v116.y * 0.25;
-    MATC_PRECISE float s119 = s117 + s118;
-    MATC_PRECISE float s120 = v116.x * -1.0;
-    MATC_PRECISE float s121 = v116.z * 2.0;
-    MATC_PRECISE float s122 = s120 + s121;
-    MATC_PRECISE vec3 t123 = vec3(s119, v116.y, s122);   // m
-    int i124 = (0.0 <= s.view.z && s.view.z < 0.3) ? 0 : (0.3 <= s.view.z && s.view.z < 1.0) ? 1 : -1;
-    bool b125 = i124 >= 0;
-    int i126 = b125 ? i124 : 0;
-    int i127 = i126 + 1;
-    MATC_PRECISE float s128 = i126 == 0 ? 0.0 : i126 == 1 ? 0.3 : 1.0;
-    MATC_PRECISE float s129 = i127 == 0 ? 0.0 : i127 == 1 ? 0.3 : 1.0;
-    MATC_PRECISE float s130 = s.view.z - s128;
-    MATC_PRECISE float s131 = s129 - s128;
-    MATC_PRECISE float s132 = matc_divide(s130, s131);
-    bool b133 = s128 == uintBitsToFloat(0xff800000u);
-    MATC_PRECISE float s134 = b133 ? 1.0 : s132;
-    bool b135 = s129 == uintBitsToFloat(0x7f800000u);
-    MATC_PRECISE float s136 = b135 ? 0.0 : s134;
-    MATC_PRECISE float s137 = s136 * s136;
-    MATC_PRECISE float s138 = 2.0 * s136;
-    MATC_PRECISE float s139 = 3.0 - s138;
-    MATC_PRECISE float s140 = s137 * s139;
-    MATC_PRECISE float s141 = i126 == 0 ? 0.1 : i126 == 1 ? 0.5 : 0.9;
-    MATC_PRECISE float s142 = i127 == 0 ? 0.1 : i127 == 1 ? 0.5 : 0.9;
-    MATC_PRECISE float s143 = 1.0 - s140;
-    MATC_PRECISE float s144 = s141 * s143;
-    MATC_PRECISE float s145 = s142 * s140;
-    MATC_PRECISE float s146 = s144 + s145;
-    bool b147 = s140 == 0.0;
-    bool b148 = s140 == 1.0;
-    MATC_PRECISE float s149 = b148 ? s142 : s146;
-    MATC_PRECISE float s150 = b147 ? s141 : s149;
-    MATC_PRECISE float s151 = b125 ? s150 : 0.9;
-    bool b152 = s.view.z >= 1.0;
-    MATC_PRECISE float s153 = b152 ? 0.9 : s151;
-    bool b154 = s.view.z <= 0.0;
-    MATC_PRECISE float s155 = b154 ? 0.1 : s153;
-    bool b156 = isnan(s.view.z);
-    MATC_PRECISE float s157 = b156 ? uintBitsToFloat(0x7fc00000u) : s155;
-    MATC_PRECISE vec3 t158 = vec3(s157, s157, s157);   // sm
-    MATC_PRECISE float s159 = t123.x * matc_animation_pulse.x;
-    MATC_PRECISE float s160 = 1.0 - matc_animation_pulse.x;
-    MATC_PRECISE float s161 = t158.x * s160;
-    MATC_PRECISE float s162 = s159 + s161;
-    bool b163 = matc_animation_pulse.x == 1.0;
-    bool b164 = matc_animation_pulse.x == 0.0;
-    MATC_PRECISE float s165 = b164 ? t158.x : s162;
-    MATC_PRECISE float s166 = b163 ? t123.x : s165;
-    MATC_PRECISE float s167 = t123.y * matc_animation_pulse.y;
-    MATC_PRECISE float s168 = 1.0 - matc_animation_pulse.y;
-    MATC_PRECISE float s169 = t158.y * s168;
-    MATC_PRECISE float s170 = s167 + s169;
-    bool b171 = matc_animation_pulse.y == 1.0;
-    bool b172 = matc_animation_pulse.y == 0.0;
-    MATC_PRECISE float s173 = b172 ? t158.y : s170;
-    MATC_PRECISE float s174 = b171 ? t123.y : s173;
-    MATC_PRECISE float s175 = t123.z * matc_animation_pulse.z;
-    MATC_PRECISE float s176 = 1.0 - matc_animation_pulse.z;
-    MATC_PRECISE float s177 = t158.z * s176;
-    MATC_PRECISE float s178 = s175 + s177;
-    bool b179 = matc_animation_pulse.z == 1.0;
-    bool b180 = matc_animation_pulse.z == 0.0;
-    MATC_PRECISE float s181 = b180 ? t158.z : s178;
-    MATC_PRECISE float s182 = b179 ? t123.z : s181;
-    MATC_PRECISE vec3 t183 = vec3(s166, s174, s182);
-    MATC_PRECISE float s184 = t29.x * 7.0;
-    MATC_PRECISE float s185 = t29.y * 7.0;
-    MATC_PRECISE vec3 t186 = vec3(s184, s185, 0.0);
-    MATC_PRECISE float s187 = matc_noise_point(t186);
-    MATC_PRECISE float s188 = s187 * 2.0;
-    MATC_PRECISE float s189 = s188 - 1.0;
-    MATC_PRECISE vec3 t190 = vec3(s189, s189, s189);   // n3
-    MATC_PRECISE float s191 = t183.x * t190.x;
-    MATC_PRECISE float s192 = t183.y * t190.y;
-    MATC_PRECISE float s193 = t183.z * t190.z;
-    MATC_PRECISE vec3 t194 = vec3(s191, s192, s193);
-    MATC_PRECISE vec3 v195 = matc_sample(matc_bitmap_5, t29.x, t29.y, true, ivec3(1, 0, -1));
-    MATC_PRECISE float s196 = v195.x + 2.0;
-    MATC_PRECISE float s197 = v195.y + 2.0;
-    MATC_PRECISE float s198 = v195.z + 2.0;
-    MATC_PRECISE vec3 t199 = vec3(s196, s197, s198);
-    MATC_PRECISE float s200 = matc_divide(t194.x, t199.x);
-    MATC_PRECISE float s201 = matc_divide(t194.y, t199.y);
-    MATC_PRECISE float s202 = matc_divide(t194.z, t199.z);
-    MATC_PRECISE vec3 t203 = vec3(s200, s201, s202);
-    MATC_PRECISE float s204 = t112.x - t203.x;
-    MATC_PRECISE float s205 = t112.y - t203.y;
-    MATC_PRECISE float s206 = t112.z - t203.z;
-    MATC_PRECISE vec3 t207 = vec3(s204, s205, s206);   // mixed
-    MATC_PRECISE float s208 = matc_minimum(t207.x, 1.0);
-    MATC_PRECISE float s209 = matc_minimum(t207.y, 1.0);
-    MATC_PRECISE float s210 = matc_minimum(t207.z, 1.0);
-    MATC_PRECISE vec3 t211 = vec3(s208, s209, s210);
-    MATC_PRECISE float s212 = matc_maximum(t211.x, -1.0);
-    MATC_PRECISE float s213 = matc_maximum(t211.y, -1.0);
-    MATC_PRECISE float s214 = matc_maximum(t211.z, -1.0);
-    MATC_PRECISE vec3 t215 = vec3(s212, s213, s214);   // limited
-    MATC_PRECISE float s216 = 0.0;
-    MATC_PRECISE float s217 = 0.0;
-    MATC_PRECISE float s218 = 0.0;
-    for (int light219 = 0; light219 < matc_light_count && light219 < 8; light219++) {
-        bool b220 = matc_light_vector[light219].w == 0.0;
-        MATC_PRECISE float s221 = matc_light_vector[light219].x - s.position.x;
-        MATC_PRECISE float s222 = matc_light_vector[light219].y - s.position.y;
-        MATC_PRECISE float s223 = matc_light_vector[light219].z - s.position.z;
-        MATC_PRECISE float s224 = s221 * s221;
-        MATC_PRECISE float s225 = s222 * s222;
-        MATC_PRECISE float s226 = s224 + s225;
-        MATC_PRECISE float s227 = s223 * s223;
-        MATC_PRECISE float s228 = s226 + s227;
-        MATC_PRECISE float s229 = sqrt(s228);
-        MATC_PRECISE float s230 = matc_divide(1.0, s229);
-        bool b231 = s228 > 0.0;
-        MATC_PRECISE float s232 = s221 * s230;
-        MATC_PRECISE float s233 = b231 ? s232 : 0.0;
-        MATC_PRECISE float s234 = s222 * s230;
-        MATC_PRECISE float s235 = b231 ? s234 : 0.0;
-        MATC_PRECISE float s236 = s223 * s230;
-        MATC_PRECISE float s237 = b231 ? s236 : 0.0;
-        MATC_PRECISE float s238 = matc_divide(1.0, s228);
-        MATC_PRECISE float s239 = b231 ? s238 : 0.0;
-        MATC_PRECISE float s240 = b220 ? matc_light_vector[light219].x : s233;
-        MATC_PRECISE float s241 = b220 ? matc_light_vector[light219].y : s235;
-        MATC_PRECISE float s242 = b220 ? matc_light_vector[light219].z : s237;
-        MATC_PRECISE float s243 = b220 ? 1.0 : s239;
-        MATC_PRECISE float s244 = s.normal.x * s240;
-        MATC_PRECISE float s245 = s.normal.y * s241;
-        MATC_PRECISE float s246 = s244 + s245;
-        MATC_PRECISE float s247 = s.normal.z * s242;
-        MATC_PRECISE float s248 = s246 + s247;
-        MATC_PRECISE float s249 = matc_relu(s248);
-        MATC_PRECISE float s250 = 1.0 * s249;
-        MATC_PRECISE float s251 = 1.0 + s248;
-        MATC_PRECISE float s252 = 0.0 * s251;
-        MATC_PRECISE float s253 = s252 * 0.25;
-        MATC_PRECISE float s254 = s250 + s253;
-        MATC_PRECISE float s255 = s254 * s243;
-        MATC_PRECISE float s256 = matc_light_color[light219].x * s255;
-        MATC_PRECISE float s257 = matc_light_color[light219].y * s255;
-        MATC_PRECISE float s258 = matc_light_color[light219].z * s255;
-        s216 = s216 + s256;
-        s217 = s217 + s257;
-        s218 = s218 + s258;
+    bool b116 = !(isnan(t115.x) || isinf(t115.x));
+    bool b117 = !(isnan(t115.y) || isinf(t115.y));
+    bool b118 = b116 && b117;
+    MATC_PRECISE float s119 = b118 ? t115.x : 0.0;
+    MATC_PRECISE float s120 = b118 ? t115.y : 0.0;
+    MATC_PRECISE float s121 = floor(s119);
+    MATC_PRECISE float s122 = s119 - s121;
+    bool b123 = s122 >= 1.0;
+    MATC_PRECISE float s124 = b123 ? 0.0 : s122;
+    MATC_PRECISE float s125 = floor(s120);
+    MATC_PRECISE float s126 = s120 - s125;
+    bool b127 = s126 >= 1.0;
+    MATC_PRECISE float s128 = b127 ? 0.0 : s126;
+    MATC_PRECISE float s129 = float(textureSize(matc_bitmap_4, 0).x);
+    MATC_PRECISE float s130 = s124 * s129;
+    MATC_PRECISE float s131 = floor(s130);
+    int i132 = int(s131);
+    int i133 = textureSize(matc_bitmap_4, 0).x - 1;
+    int i134 = min(i132, i133);
+    MATC_PRECISE float s135 = float(textureSize(matc_bitmap_4, 0).y);
+    MATC_PRECISE float s136 = s128 * s135;
+    MATC_PRECISE float s137 = floor(s136);
+    int i138 = int(s137);
+    int i139 = textureSize(matc_bitmap_4, 0).y - 1;
+    int i140 = min(i138, i139);
+    int i141 = i139 - i140;
+    MATC_PRECISE vec4 f142 = texelFetch(matc_bitmap_4, ivec2(i134, i141), 0);
+    MATC_PRECISE float s143 = b118 ? f142.x : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE float s144 = b118 ? f142.y : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE float s145 = b118 ? f142.z : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE vec3 t146 = vec3(s143, s144, s145);   // tex
+    MATC_PRECISE float s147 = t146.x * 0.5;
+    MATC_PRECISE float s148 = t146.y * 0.25;
+    MATC_PRECISE float s149 = s147 + s148;
+    MATC_PRECISE float s150 = t146.x * -1.0;
+    MATC_PRECISE float s151 = t146.z * 2.0;
+    MATC_PRECISE float s152 = s150 + s151;
+    MATC_PRECISE vec3 t153 = vec3(s149, t146.y, s152);   // m
+    int i154 = (0.0 <= s.view.z && s.view.z < 0.3) ? 0 : (0.3 <= s.view.z && s.view.z < 1.0) ? 1 : -1;
+    bool b155 = i154 >= 0;
+    int i156 = b155 ? i154 : 0;
+    int i157 = i156 + 1;
+    MATC_PRECISE float s158 = i156 == 0 ? 0.0 : i156 == 1 ? 0.3 : 1.0;
+    MATC_PRECISE float s159 = i157 == 0 ? 0.0 : i157 == 1 ? 0.3 : 1.0;
+    MATC_PRECISE float s160 = s.view.z - s158;
+    MATC_PRECISE float s161 = s159 - s158;
+    MATC_PRECISE float s162 = matc_divide(s160, s161);
+    bool b163 = s158 == uintBitsToFloat(0xff800000u);
+    MATC_PRECISE float s164 = b163 ? 1.0 : s162;
+    bool b165 = s159 == uintBitsToFloat(0x7f800000u);
+    MATC_PRECISE float s166 = b165 ? 0.0 : s164;
+    MATC_PRECISE float s167 = s166 * s166;
+    MATC_PRECISE float s168 = 2.0 * s166;
+    MATC_PRECISE float s169 = 3.0 - s168;
+    MATC_PRECISE float s170 = s167 * s169;
+    MATC_PRECISE float s171 = i156 == 0 ? 0.1 : i156 == 1 ? 0.5 : 0.9;
+    MATC_PRECISE float s172 = i157 == 0 ? 0.1 : i157 == 1 ? 0.5 : 0.9;
+    MATC_PRECISE float s173 = 1.0 - s170;
+    MATC_PRECISE float s174 = s171 * s173;
+    MATC_PRECISE float s175 = s172 * s170;
+    MATC_PRECISE float s176 = s174 + s175;
+    bool b177 = s170 == 0.0;
+    bool b178 = s170 == 1.0;
+    MATC_PRECISE float s179 = b178 ? s172 : s176;
+    MATC_PRECISE float s180 = b177 ? s171 : s179;
+    MATC_PRECISE float s181 = b155 ? s180 : 0.9;
+    bool b182 = s.view.z >= 1.0;
+    MATC_PRECISE float s183 = b182 ? 0.9 : s181;
+    bool b184 = s.view.z <= 0.0;
+    MATC_PRECISE float s185 = b184 ? 0.1 : s183;
+    bool b186 = isnan(s.view.z);
+    MATC_PRECISE float s187 = b186 ? uintBitsToFloat(0x7fc00000u) : s185;
+    MATC_PRECISE vec3 t188 = vec3(s187, s187, s187);   // sm
+    MATC_PRECISE float s189 = t153.x * matc_animation_pulse.x;
+    MATC_PRECISE float s190 = 1.0 - matc_animation_pulse.x;
+    MATC_PRECISE float s191 = t188.x * s190;
+    MATC_PRECISE float s192 = s189 + s191;
+    bool b193 = matc_animation_pulse.x == 1.0;
+    bool b194 = matc_animation_pulse.x == 0.0;
+    MATC_PRECISE float s195 = b194 ? t188.x : s192;
+    MATC_PRECISE float s196 = b193 ? t153.x : s195;
+    MATC_PRECISE float s197 = t153.y * matc_animation_pulse.y;
+    MATC_PRECISE float s198 = 1.0 - matc_animation_pulse.y;
+    MATC_PRECISE float s199 = t188.y * s198;
+    MATC_PRECISE float s200 = s197 + s199;
+    bool b201 = matc_animation_pulse.y == 1.0;
+    bool b202 = matc_animation_pulse.y == 0.0;
+    MATC_PRECISE float s203 = b202 ? t188.y : s200;
+    MATC_PRECISE float s204 = b201 ? t153.y : s203;
+    MATC_PRECISE float s205 = t153.z * matc_animation_pulse.z;
+    MATC_PRECISE float s206 = 1.0 - matc_animation_pulse.z;
+    MATC_PRECISE float s207 = t188.z * s206;
+    MATC_PRECISE float s208 = s205 + s207;
+    bool b209 = matc_animation_pulse.z == 1.0;
+    bool b210 = matc_animation_pulse.z == 0.0;
+    MATC_PRECISE float s211 = b210 ? t188.z : s208;
+    MATC_PRECISE float s212 = b209 ? t153.z : s211;
+    MATC_PRECISE vec3 t213 = vec3(s196, s204, s212);
+    MATC_PRECISE float s214 = t29.x * 7.0;
+    MATC_PRECISE float s215 = t29.y * 7.0;
+    MATC_PRECISE vec3 t216 = vec3(s214, s215, 0.0);
+    MATC_PRECISE float s217 = matc_noise_point(t216);
+    MATC_PRECISE float s218 = s217 * 2.0;
+    MATC_PRECISE float s219 = s218 - 1.0;
+    MATC_PRECISE vec3 t220 = vec3(s219, s219, s219);   // n3
+    MATC_PRECISE float s221 = t213.x * t220.x;
+    MATC_PRECISE float s222 = t213.y * t220.y;
+    MATC_PRECISE float s223 = t213.z * t220.z;
+    MATC_PRECISE vec3 t224 = vec3(s221, s222, s223);
+    bool b225 = !(isnan(t29.x) || isinf(t29.x));
+    bool b226 = !(isnan(t29.y) || isinf(t29.y));
+    bool b227 = b225 && b226;
+    MATC_PRECISE float s228 = b227 ? t29.x : 0.0;
+    MATC_PRECISE float s229 = b227 ? t29.y : 0.0;
+    MATC_PRECISE float s230 = floor(s228);
+    MATC_PRECISE float s231 = s228 - s230;
+    bool b232 = s231 >= 1.0;
+    MATC_PRECISE float s233 = b232 ? 0.0 : s231;
+    MATC_PRECISE float s234 = floor(s229);
+    MATC_PRECISE float s235 = s229 - s234;
+    bool b236 = s235 >= 1.0;
+    MATC_PRECISE float s237 = b236 ? 0.0 : s235;
+    MATC_PRECISE float s238 = float(textureSize(matc_bitmap_5, 0).x);
+    MATC_PRECISE float s239 = s233 * s238;
+    MATC_PRECISE float s240 = s239 - 0.5;
+    MATC_PRECISE float s241 = float(textureSize(matc_bitmap_5, 0).y);
+    MATC_PRECISE float s242 = s237 * s241;
+    MATC_PRECISE float s243 = s242 - 0.5;
+    MATC_PRECISE float s244 = floor(s240);
+    MATC_PRECISE float s245 = floor(s243);
+    MATC_PRECISE float s246 = s240 - s244;
+    MATC_PRECISE float s247 = s243 - s245;
+    int i248 = int(s244);
+    int i249 = i248 + textureSize(matc_bitmap_5, 0).x;
+    int i250 = i249 % textureSize(matc_bitmap_5, 0).x;
+    int i251 = i250 + 1;
+    int i252 = i251 % textureSize(matc_bitmap_5, 0).x;
+    int i253 = int(s245);
+    int i254 = i253 + textureSize(matc_bitmap_5, 0).y;
+    int i255 = i254 % textureSize(matc_bitmap_5, 0).y;
+    int i256 = i255 + 1;
+    int i257 = i256 % textureSize(matc_bitmap_5, 0).y;
+    int i258 = textureSize(matc_bitmap_5, 0).y - 1;
+    int i259 = i258 - i255;
+    int i260 = i258 - i257;
+    MATC_PRECISE vec4 f261 = texelFetch(matc_bitmap_5, ivec2(i250, i259), 0);
+    MATC_PRECISE float s262 = 1.0 - s246;
+    MATC_PRECISE float s263 = f261.y * s262;
+    MATC_PRECISE vec4 f264 = texelFetch(matc_bitmap_5, ivec2(i252, i259), 0);
+    MATC_PRECISE float s265 = f264.y * s246;
+    MATC_PRECISE float s266 = s263 + s265;
+    MATC_PRECISE vec4 f267 = texelFetch(matc_bitmap_5, ivec2(i250, i260), 0);
+    MATC_PRECISE float s268 = f267.y * s262;
+    MATC_PRECISE vec4 f269 = texelFetch(matc_bitmap_5, ivec2(i252, i260), 0);
+    MATC_PRECISE float s270 = f269.y * s246;
+    MATC_PRECISE float s271 = s268 + s270;
+    MATC_PRECISE float s272 = 1.0 - s247;
+    MATC_PRECISE float s273 = s266 * s272;
+    MATC_PRECISE float s274 = s271 * s247;
+    MATC_PRECISE float s275 = s273 + s274;
+    MATC_PRECISE float s276 = f261.x * s262;
+    MATC_PRECISE float s277 = f264.x * s246;
+    MATC_PRECISE float s278 = s276 + s277;
+    MATC_PRECISE float s279 = f267.x * s262;
+    MATC_PRECISE float s280 = f269.x * s246;
+    MATC_PRECISE float s281 = s279 + s280;
+    MATC_PRECISE float s282 = s278 * s272;
+    MATC_PRECISE float s283 = s281 * s247;
+    MATC_PRECISE float s284 = s282 + s283;
+    MATC_PRECISE float s285 = b227 ? s275 : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE float s286 = b227 ? s284 : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE float s287 = b227 ? 0.0 : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE vec3 t288 = vec3(s285, s286, s287);   // smooth
+    MATC_PRECISE float s289 = t288.x + 2.0;
+    MATC_PRECISE float s290 = t288.y + 2.0;
+    MATC_PRECISE float s291 = t288.z + 2.0;
+    MATC_PRECISE vec3 t292 = vec3(s289, s290, s291);
+    MATC_PRECISE float s293 = matc_divide(t224.x, t292.x);
+    MATC_PRECISE float s294 = matc_divide(t224.y, t292.y);
+    MATC_PRECISE float s295 = matc_divide(t224.z, t292.z);
+    MATC_PRECISE vec3 t296 = vec3(s293, s294, s295);
+    MATC_PRECISE float s297 = t112.x - t296.x;
+    MATC_PRECISE float s298 = t112.y - t296.y;
+    MATC_PRECISE float s299 = t112.z - t296.z;
+    MATC_PRECISE vec3 t300 = vec3(s297, s298, s299);   // mixed
+    MATC_PRECISE float s301 = matc_minimum(t300.x, 1.0);
+    MATC_PRECISE float s302 = matc_minimum(t300.y, 1.0);
+    MATC_PRECISE float s303 = matc_minimum(t300.z, 1.0);
+    MATC_PRECISE vec3 t304 = vec3(s301, s302, s303);
+    MATC_PRECISE float s305 = matc_maximum(t304.x, -1.0);
+    MATC_PRECISE float s306 = matc_maximum(t304.y, -1.0);
+    MATC_PRECISE float s307 = matc_maximum(t304.z, -1.0);
+    MATC_PRECISE vec3 t308 = vec3(s305, s306, s307);   // limited
+    MATC_PRECISE float s309 = 0.0;
+    MATC_PRECISE float s310 = 0.0;
+    MATC_PRECISE float s311 = 0.0;
+    for (int light312 = 0; light312 < matc_light_count && light312 < 8; light312++) {
+        bool b313 = matc_light_vector[light312].w == 0.0;
+        MATC_PRECISE float s314 = matc_light_vector[light312].x - s.position.x;
+        MATC_PRECISE float s315 = matc_light_vector[light312].y - s.position.y;
+        MATC_PRECISE float s316 = matc_light_vector[light312].z - s.position.z;
+        MATC_PRECISE float s317 = s314 * s314;
+        MATC_PRECISE float s318 = s315 * s315;
+        MATC_PRECISE float s319 = s317 + s318;
+        MATC_PRECISE float s320 = s316 * s316;
+        MATC_PRECISE float s321 = s319 + s320;
+        MATC_PRECISE float s322 = sqrt(s321);
+        MATC_PRECISE float s323 = matc_divide(1.0, s322);
+        bool b324 = s321 > 0.0;
+        MATC_PRECISE float s325 = s314 * s323;
+        MATC_PRECISE float s326 = b324 ? s325 : 0.0;
+        MATC_PRECISE float s327 = s315 * s323;
+        MATC_PRECISE float s328 = b324 ? s327 : 0.0;
+        MATC_PRECISE float s329 = s316 * s323;
+        MATC_PRECISE float s330 = b324 ? s329 : 0.0;
+        MATC_PRECISE float s331 = matc_divide(1.0, s321);
+        MATC_PRECISE float s332 = b324 ? s331 : 0.0;
+        MATC_PRECISE float s333 = b313 ? matc_light_vector[light312].x : s326;
+        MATC_PRECISE float s334 = b313 ? matc_light_vector[light312].y : s328;
+        MATC_PRECISE float s335 = b313 ? matc_light_vector[light312].z : s330;
+        MATC_PRECISE float s336 = b313 ? 1.0 : s332;
+        MATC_PRECISE float s337 = s.normal.x * s333;
+        MATC_PRECISE float s338 = s.normal.y * s334;
+        MATC_PRECISE float s339 = s337 + s338;
+        MATC_PRECISE float s340 = s.normal.z * s335;
+        MATC_PRECISE float s341 = s339 + s340;
+        MATC_PRECISE float s342 = matc_relu(s341);
+        MATC_PRECISE float s343 = 1.0 * s342;
+        MATC_PRECISE float s344 = 1.0 + s341;
+        MATC_PRECISE float s345 = 0.0 * s344;
+        MATC_PRECISE float s346 = s345 * 0.25;
+        MATC_PRECISE float s347 = s343 + s346;
+        MATC_PRECISE float s348 = s347 * s336;
+        MATC_PRECISE float s349 = matc_light_color[light312].x * s348;
+        MATC_PRECISE float s350 = matc_light_color[light312].y * s348;
+        MATC_PRECISE float s351 = matc_light_color[light312].z * s348;
+        s309 = s309 + s349;
+        s310 = s310 + s350;
+        s311 = s311 + s351;
     }
-    MATC_PRECISE vec3 t259 = vec3(s216, s217, s218);
-    MATC_PRECISE vec3 v260;
+    MATC_PRECISE vec3 t352 = vec3(s309, s310, s311);
+    MATC_PRECISE vec3 v353;
     if (matc_env_kind == 0) {
-        v260 = matc_env_color;
+        v353 = matc_env_color;
     }
     else if (matc_env_kind == 1) {
-        MATC_PRECISE float s261 = s.normal.z * 0.75;
-        MATC_PRECISE float s262 = s261 * 0.6666667;
-        MATC_PRECISE float s263 = 1.0 + s262;
-        MATC_PRECISE float s264 = s263 * 0.5;
-        MATC_PRECISE float s265 = matc_env_zenith.x - matc_env_ground.x;
-        MATC_PRECISE float s266 = s265 * s264;
-        MATC_PRECISE float s267 = matc_env_ground.x + s266;
-        MATC_PRECISE float s268 = matc_env_zenith.y - matc_env_ground.y;
-        MATC_PRECISE float s269 = s268 * s264;
-        MATC_PRECISE float s270 = matc_env_ground.y + s269;
-        MATC_PRECISE float s271 = matc_env_zenith.z - matc_env_ground.z;
-        MATC_PRECISE float s272 = s271 * s264;
-        MATC_PRECISE float s273 = matc_env_ground.z + s272;
-        v260 = vec3(s267, s270, s273);
+        MATC_PRECISE float s354 = s.normal.z * 0.75;
+        MATC_PRECISE float s355 = s354 * 0.6666667;
+        MATC_PRECISE float s356 = 1.0 + s355;
+        MATC_PRECISE float s357 = s356 * 0.5;
+        MATC_PRECISE float s358 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s359 = s358 * s357;
+        MATC_PRECISE float s360 = matc_env_ground.x + s359;
+        MATC_PRECISE float s361 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s362 = s361 * s357;
+        MATC_PRECISE float s363 = matc_env_ground.y + s362;
+        MATC_PRECISE float s364 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s365 = s364 * s357;
+        MATC_PRECISE float s366 = matc_env_ground.z + s365;
+        v353 = vec3(s360, s363, s366);
     }
     else {
-        v260 = matc_env_irradiance;
+        v353 = matc_env_irradiance;
     }
-    MATC_PRECISE float s274 = 0.0 + v260.x;
-    MATC_PRECISE float s275 = 0.0 + v260.y;
-    MATC_PRECISE float s276 = 0.0 + v260.z;
-    MATC_PRECISE vec3 t277 = vec3(s274, s275, s276);
-    MATC_PRECISE float s278 = t259.x + t277.x;
-    MATC_PRECISE float s279 = t259.y + t277.y;
-    MATC_PRECISE float s280 = t259.z + t277.z;
-    MATC_PRECISE vec3 t281 = vec3(s278, s279, s280);
-    MATC_PRECISE float s282 = 0.0;
-    MATC_PRECISE float s283 = 0.0;
-    MATC_PRECISE float s284 = 0.0;
-    for (int light285 = 0; light285 < matc_light_count && light285 < 8; light285++) {
-        bool b286 = matc_light_vector[light285].w == 0.0;
-        MATC_PRECISE float s287 = matc_light_vector[light285].x - s.position.x;
-        MATC_PRECISE float s288 = matc_light_vector[light285].y - s.position.y;
-        MATC_PRECISE float s289 = matc_light_vector[light285].z - s.position.z;
-        MATC_PRECISE float s290 = s287 * s287;
-        MATC_PRECISE float s291 = s288 * s288;
-        MATC_PRECISE float s292 = s290 + s291;
-        MATC_PRECISE float s293 = s289 * s289;
-        MATC_PRECISE float s294 = s292 + s293;
-        MATC_PRECISE float s295 = sqrt(s294);
-        MATC_PRECISE float s296 = matc_divide(1.0, s295);
-        bool b297 = s294 > 0.0;
-        MATC_PRECISE float s298 = s287 * s296;
-        MATC_PRECISE float s299 = b297 ? s298 : 0.0;
-        MATC_PRECISE float s300 = s288 * s296;
-        MATC_PRECISE float s301 = b297 ? s300 : 0.0;
-        MATC_PRECISE float s302 = s289 * s296;
-        MATC_PRECISE float s303 = b297 ? s302 : 0.0;
-        MATC_PRECISE float s304 = matc_divide(1.0, s294);
-        MATC_PRECISE float s305 = b297 ? s304 : 0.0;
-        MATC_PRECISE float s306 = b286 ? matc_light_vector[light285].x : s299;
-        MATC_PRECISE float s307 = b286 ? matc_light_vector[light285].y : s301;
-        MATC_PRECISE float s308 = b286 ? matc_light_vector[light285].z : s303;
-        MATC_PRECISE float s309 = b286 ? 1.0 : s305;
-        MATC_PRECISE float s310 = s.normal.x * s306;
-        MATC_PRECISE float s311 = s.normal.y * s307;
-        MATC_PRECISE float s312 = s310 + s311;
-        MATC_PRECISE float s313 = s.normal.z * s308;
-        MATC_PRECISE float s314 = s312 + s313;
-        MATC_PRECISE float s315 = matc_relu(s314);
-        MATC_PRECISE float s316 = 0.75 * s315;
-        MATC_PRECISE float s317 = 1.0 + s314;
-        MATC_PRECISE float s318 = 0.25 * s317;
-        MATC_PRECISE float s319 = s318 * 0.25;
-        MATC_PRECISE float s320 = s316 + s319;
-        MATC_PRECISE float s321 = s320 * s309;
-        MATC_PRECISE float s322 = matc_light_color[light285].x * s321;
-        MATC_PRECISE float s323 = matc_light_color[light285].y * s321;
-        MATC_PRECISE float s324 = matc_light_color[light285].z * s321;
-        s282 = s282 + s322;
-        s283 = s283 + s323;
-        s284 = s284 + s324;
+    MATC_PRECISE float s367 = 0.0 + v353.x;
+    MATC_PRECISE float s368 = 0.0 + v353.y;
+    MATC_PRECISE float s369 = 0.0 + v353.z;
+    MATC_PRECISE vec3 t370 = vec3(s367, s368, s369);
+    MATC_PRECISE float s371 = t352.x + t370.x;
+    MATC_PRECISE float s372 = t352.y + t370.y;
+    MATC_PRECISE float s373 = t352.z + t370.z;
+    MATC_PRECISE vec3 t374 = vec3(s371, s372, s373);
+    MATC_PRECISE float s375 = 0.0;
+    MATC_PRECISE float s376 = 0.0;
+    MATC_PRECISE float s377 = 0.0;
+    for (int light378 = 0; light378 < matc_light_count && light378 < 8; light378++) {
+        bool b379 = matc_light_vector[light378].w == 0.0;
+        MATC_PRECISE float s380 = matc_light_vector[light378].x - s.position.x;
+        MATC_PRECISE float s381 = matc_light_vector[light378].y - s.position.y;
+        MATC_PRECISE float s382 = matc_light_vector[light378].z - s.position.z;
+        MATC_PRECISE float s383 = s380 * s380;
+        MATC_PRECISE float s384 = s381 * s381;
+        MATC_PRECISE float s385 = s383 + s384;
+        MATC_PRECISE float s386 = s382 * s382;
+        MATC_PRECISE float s387 = s385 + s386;
+        MATC_PRECISE float s388 = sqrt(s387);
+        MATC_PRECISE float s389 = matc_divide(1.0, s388);
+        bool b390 = s387 > 0.0;
+        MATC_PRECISE float s391 = s380 * s389;
+        MATC_PRECISE float s392 = b390 ? s391 : 0.0;
+        MATC_PRECISE float s393 = s381 * s389;
+        MATC_PRECISE float s394 = b390 ? s393 : 0.0;
+        MATC_PRECISE float s395 = s382 * s389;
+        MATC_PRECISE float s396 = b390 ? s395 : 0.0;
+        MATC_PRECISE float s397 = matc_divide(1.0, s387);
+        MATC_PRECISE float s398 = b390 ? s397 : 0.0;
+        MATC_PRECISE float s399 = b379 ? matc_light_vector[light378].x : s392;
+        MATC_PRECISE float s400 = b379 ? matc_light_vector[light378].y : s394;
+        MATC_PRECISE float s401 = b379 ? matc_light_vector[light378].z : s396;
+        MATC_PRECISE float s402 = b379 ? 1.0 : s398;
+        MATC_PRECISE float s403 = s.normal.x * s399;
+        MATC_PRECISE float s404 = s.normal.y * s400;
+        MATC_PRECISE float s405 = s403 + s404;
+        MATC_PRECISE float s406 = s.normal.z * s401;
+        MATC_PRECISE float s407 = s405 + s406;
+        MATC_PRECISE float s408 = matc_relu(s407);
+        MATC_PRECISE float s409 = 0.75 * s408;
+        MATC_PRECISE float s410 = 1.0 + s407;
+        MATC_PRECISE float s411 = 0.25 * s410;
+        MATC_PRECISE float s412 = s411 * 0.25;
+        MATC_PRECISE float s413 = s409 + s412;
+        MATC_PRECISE float s414 = s413 * s402;
+        MATC_PRECISE float s415 = matc_light_color[light378].x * s414;
+        MATC_PRECISE float s416 = matc_light_color[light378].y * s414;
+        MATC_PRECISE float s417 = matc_light_color[light378].z * s414;
+        s375 = s375 + s415;
+        s376 = s376 + s416;
+        s377 = s377 + s417;
     }
-    MATC_PRECISE vec3 v325;
+    MATC_PRECISE vec3 v418;
     if (matc_env_kind == 0) {
-        v325 = matc_env_color;
+        v418 = matc_env_color;
     }
     else if (matc_env_kind == 1) {
-        MATC_PRECISE float s326 = s.normal.z * 0.875;
-        MATC_PRECISE float s327 = s326 * 0.6666667;
-        MATC_PRECISE float s328 = 1.0 + s327;
-        MATC_PRECISE float s329 = s328 * 0.5;
-        MATC_PRECISE float s330 = matc_env_zenith.x - matc_env_ground.x;
-        MATC_PRECISE float s331 = s330 * s329;
-        MATC_PRECISE float s332 = matc_env_ground.x + s331;
-        MATC_PRECISE float s333 = matc_env_zenith.y - matc_env_ground.y;
-        MATC_PRECISE float s334 = s333 * s329;
-        MATC_PRECISE float s335 = matc_env_ground.y + s334;
-        MATC_PRECISE float s336 = matc_env_zenith.z - matc_env_ground.z;
-        MATC_PRECISE float s337 = s336 * s329;
-        MATC_PRECISE float s338 = matc_env_ground.z + s337;
-        v325 = vec3(s332, s335, s338);
+        MATC_PRECISE float s419 = s.normal.z * 0.875;
+        MATC_PRECISE float s420 = s419 * 0.6666667;
+        MATC_PRECISE float s421 = 1.0 + s420;
+        MATC_PRECISE float s422 = s421 * 0.5;
+        MATC_PRECISE float s423 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s424 = s423 * s422;
+        MATC_PRECISE float s425 = matc_env_ground.x + s424;
+        MATC_PRECISE float s426 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s427 = s426 * s422;
+        MATC_PRECISE float s428 = matc_env_ground.y + s427;
+        MATC_PRECISE float s429 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s430 = s429 * s422;
+        MATC_PRECISE float s431 = matc_env_ground.z + s430;
+        v418 = vec3(s425, s428, s431);
     }
     else {
-        v325 = matc_env_irradiance;
+        v418 = matc_env_irradiance;
     }
-    MATC_PRECISE float s339 = s282 + v325.x;
-    MATC_PRECISE float s340 = s283 + v325.y;
-    MATC_PRECISE float s341 = s284 + v325.z;
-    MATC_PRECISE vec3 t342 = vec3(s339, s340, s341);
-    MATC_PRECISE float s343 = t281.x + t342.x;
-    MATC_PRECISE float s344 = t281.y + t342.y;
-    MATC_PRECISE float s345 = t281.z + t342.z;
-    MATC_PRECISE vec3 t346 = vec3(s343, s344, s345);   // lights
-    MATC_PRECISE float s347 = t215.x * t346.x;
-    MATC_PRECISE float s348 = t215.y * t346.y;
-    MATC_PRECISE float s349 = t215.z * t346.z;
-    MATC_PRECISE vec3 t350 = vec3(s347, s348, s349);
-    return t350;
+    MATC_PRECISE float s432 = s375 + v418.x;
+    MATC_PRECISE float s433 = s376 + v418.y;
+    MATC_PRECISE float s434 = s377 + v418.z;
+    MATC_PRECISE vec3 t435 = vec3(s432, s433, s434);
+    MATC_PRECISE float s436 = t374.x + t435.x;
+    MATC_PRECISE float s437 = t374.y + t435.y;
+    MATC_PRECISE float s438 = t374.z + t435.z;
+    MATC_PRECISE vec3 t439 = vec3(s436, s437, s438);   // lights
+    MATC_PRECISE float s440 = t308.x * t439.x;
+    MATC_PRECISE float s441 = t308.y * t439.y;
+    MATC_PRECISE float s442 = t308.z * t439.z;
+    MATC_PRECISE vec3 t443 = vec3(s440, s441, s442);
+    return t443;
 }
 
 vec3 matc_every_fragment_color_back(MatcSurface s)
@@ -798,16 +832,46 @@ vec3 matc_every_fragment_color_back(MatcSurface s)
     MATC_PRECISE float s136 = t135.x * 2.0;
     MATC_PRECISE float s137 = t135.y * 2.0;
     MATC_PRECISE vec3 t138 = vec3(s136, s137, 0.0);
-    MATC_PRECISE vec3 v139 = matc_sample(matc_bitmap_4, t138.x, t138.y, false, ivec3(0, 1, 2));
-    MATC_PRECISE float s140 = matc_minimum(v139.x, 0.5);
-    MATC_PRECISE float s141 = matc_minimum(v139.y, 0.5);
-    MATC_PRECISE float s142 = matc_minimum(v139.z, 0.5);
-    MATC_PRECISE vec3 t143 = vec3(s140, s141, s142);
-    MATC_PRECISE float s144 = t134.x * t143.x;
-    MATC_PRECISE float s145 = t134.y * t143.y;
-    MATC_PRECISE float s146 = t134.z * t143.z;
-    MATC_PRECISE vec3 t147 = vec3(s144, s145, s146);
-    return t147;
+    bool b139 = !(isnan(t138.x) || isinf(t138.x));
+    bool b140 = !(isnan(t138.y) || isinf(t138.y));
+    bool b141 = b139 && b140;
+    MATC_PRECISE float s142 = b141 ? t138.x : 0.0;
+    MATC_PRECISE float s143 = b141 ? t138.y : 0.0;
+    MATC_PRECISE float s144 = floor(s142);
+    MATC_PRECISE float s145 = s142 - s144;
+    bool b146 = s145 >= 1.0;
+    MATC_PRECISE float s147 = b146 ? 0.0 : s145;
+    MATC_PRECISE float s148 = floor(s143);
+    MATC_PRECISE float s149 = s143 - s148;
+    bool b150 = s149 >= 1.0;
+    MATC_PRECISE float s151 = b150 ? 0.0 : s149;
+    MATC_PRECISE float s152 = float(textureSize(matc_bitmap_4, 0).x);
+    MATC_PRECISE float s153 = s147 * s152;
+    MATC_PRECISE float s154 = floor(s153);
+    int i155 = int(s154);
+    int i156 = textureSize(matc_bitmap_4, 0).x - 1;
+    int i157 = min(i155, i156);
+    MATC_PRECISE float s158 = float(textureSize(matc_bitmap_4, 0).y);
+    MATC_PRECISE float s159 = s151 * s158;
+    MATC_PRECISE float s160 = floor(s159);
+    int i161 = int(s160);
+    int i162 = textureSize(matc_bitmap_4, 0).y - 1;
+    int i163 = min(i161, i162);
+    int i164 = i162 - i163;
+    MATC_PRECISE vec4 f165 = texelFetch(matc_bitmap_4, ivec2(i157, i164), 0);
+    MATC_PRECISE float s166 = b141 ? f165.x : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE float s167 = b141 ? f165.y : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE float s168 = b141 ? f165.z : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE vec3 t169 = vec3(s166, s167, s168);   // tex
+    MATC_PRECISE float s170 = matc_minimum(t169.x, 0.5);
+    MATC_PRECISE float s171 = matc_minimum(t169.y, 0.5);
+    MATC_PRECISE float s172 = matc_minimum(t169.z, 0.5);
+    MATC_PRECISE vec3 t173 = vec3(s170, s171, s172);
+    MATC_PRECISE float s174 = t134.x * t173.x;
+    MATC_PRECISE float s175 = t134.y * t173.y;
+    MATC_PRECISE float s176 = t134.z * t173.z;
+    MATC_PRECISE vec3 t177 = vec3(s174, s175, s176);
+    return t177;
 }
 
 in vec3 matc_in_position;

@@ -98,65 +98,6 @@ float matc_relu(float x)
     return isnan(x) ? x : (x > 0.0 ? x : 0.0);
 }
 
-// Bitmap look-up at (u, v), as evaluate's sample: u rightwards, v upwards,
-// repeat (v clamps when clamp_v), bilinear between texel centres or the
-// nearest texel, texels fetched (so no driver filtering or wrap applies).
-// Image row 0 is the top and sits at texel row 0.  NaN/inf coordinates: NaN.
-vec4 matc_sample4(sampler2D img, float u, float v, bool filtered, bool clamp_v)
-{
-    if (isnan(u) || isinf(u) || isnan(v) || isinf(v))
-        return vec4(uintBitsToFloat(0x7fc00000u));
-    ivec2 size = textureSize(img, 0);
-    int W = size.x, H = size.y;
-    MATC_PRECISE float fu = u - floor(u);
-    if (fu >= 1.0)
-        fu = 0.0;
-    MATC_PRECISE float fv;
-    if (clamp_v) {
-        fv = clamp(v, 0.0, 1.0);
-    } else {
-        fv = v - floor(v);
-        if (fv >= 1.0)
-            fv = 0.0;
-    }
-    if (!filtered) {
-        MATC_PRECISE float sx = fu * float(W), sy = fv * float(H);
-        int ix = min(int(floor(sx)), W - 1);
-        int iy = min(int(floor(sy)), H - 1);
-        return texelFetch(img, ivec2(ix, H - 1 - iy), 0);
-    }
-    MATC_PRECISE float x = fu * float(W) - 0.5;
-    MATC_PRECISE float y = fv * float(H) - 0.5;
-    float x0 = floor(x), y0 = floor(y);
-    MATC_PRECISE float tx = x - x0;
-    MATC_PRECISE float ty = y - y0;
-    int ix0 = (int(x0) + W) % W;        // x0 >= -1: GLSL's % wants operands >= 0
-    int ix1 = (ix0 + 1) % W;
-    int iy0, iy1;
-    if (clamp_v) {
-        iy0 = clamp(int(y0), 0, H - 1);
-        iy1 = clamp(int(y0) + 1, 0, H - 1);
-    } else {
-        iy0 = (int(y0) + H) % H;
-        iy1 = (iy0 + 1) % H;
-    }
-    int r0 = H - 1 - iy0, r1 = H - 1 - iy1;
-    MATC_PRECISE vec4 a = texelFetch(img, ivec2(ix0, r0), 0) * (1.0 - tx) + texelFetch(img, ivec2(ix1, r0), 0) * tx;
-    MATC_PRECISE vec4 b = texelFetch(img, ivec2(ix0, r1), 0) * (1.0 - tx) + texelFetch(img, ivec2(ix1, r1), 0) * tx;
-    MATC_PRECISE vec4 r = a * (1.0 - ty) + b * ty;
-    return r;
-}
-
-// A texture fragment: components of the RGBA bitmap per channel (-1: none, 0).
-vec3 matc_sample(sampler2D img, float u, float v, bool filtered, ivec3 comps)
-{
-    if (isnan(u) || isinf(u) || isnan(v) || isinf(v))
-        return vec3(uintBitsToFloat(0x7fc00000u));
-    vec4 t = matc_sample4(img, u, v, filtered, false);
-    return vec3(comps.x < 0 ? 0.0 : t[comps.x], comps.y < 0 ? 0.0 : t[comps.y],
-                comps.z < 0 ? 0.0 : t[comps.z]);
-}
-
 // atan2 and asin to about 2e-7 (Cephes' float kernels): GLSL's built-ins are
 // only required to be within a few 1e-3 and are, on some drivers, which moves
 // environment look-ups by a fraction of a texel.
@@ -389,191 +330,395 @@ vec3 matc_every_fragment_color_front(MatcSurface s)
         MATC_PRECISE float s79 = matc_asin(s75);
         MATC_PRECISE float s80 = s79 * 0.31830987;
         MATC_PRECISE float s81 = 0.5 + s80;
-        MATC_PRECISE vec3 v82 = matc_sample4(matc_env_image, s78, s81, true, true).rgb;
-        v62 = v82;
+        bool b82 = !(isnan(s78) || isinf(s78));
+        bool b83 = !(isnan(s81) || isinf(s81));
+        bool b84 = b82 && b83;
+        MATC_PRECISE float s85 = b84 ? s78 : 0.0;
+        MATC_PRECISE float s86 = b84 ? s81 : 0.0;
+        MATC_PRECISE float s87 = floor(s85);
+        MATC_PRECISE float s88 = s85 - s87;
+        bool b89 = s88 >= 1.0;
+        MATC_PRECISE float s90 = b89 ? 0.0 : s88;
+        MATC_PRECISE float s91 = matc_maximum(s86, 0.0);
+        MATC_PRECISE float s92 = matc_minimum(s91, 1.0);
+        MATC_PRECISE float s93 = float(textureSize(matc_env_image, 0).x);
+        MATC_PRECISE float s94 = s90 * s93;
+        MATC_PRECISE float s95 = s94 - 0.5;
+        MATC_PRECISE float s96 = float(textureSize(matc_env_image, 0).y);
+        MATC_PRECISE float s97 = s92 * s96;
+        MATC_PRECISE float s98 = s97 - 0.5;
+        MATC_PRECISE float s99 = floor(s95);
+        MATC_PRECISE float s100 = floor(s98);
+        MATC_PRECISE float s101 = s95 - s99;
+        MATC_PRECISE float s102 = s98 - s100;
+        int i103 = int(s99);
+        int i104 = i103 + textureSize(matc_env_image, 0).x;
+        int i105 = i104 % textureSize(matc_env_image, 0).x;
+        int i106 = i105 + 1;
+        int i107 = i106 % textureSize(matc_env_image, 0).x;
+        int i108 = int(s100);
+        int i109 = textureSize(matc_env_image, 0).y - 1;
+        int i110 = clamp(i108, 0, i109);
+        int i111 = i108 + 1;
+        int i112 = clamp(i111, 0, i109);
+        int i113 = i109 - i110;
+        int i114 = i109 - i112;
+        MATC_PRECISE vec4 f115 = texelFetch(matc_env_image, ivec2(i105, i113), 0);
+        MATC_PRECISE float s116 = 1.0 - s101;
+        MATC_PRECISE float s117 = f115.x * s116;
+        MATC_PRECISE vec4 f118 = texelFetch(matc_env_image, ivec2(i107, i113), 0);
+        MATC_PRECISE float s119 = f118.x * s101;
+        MATC_PRECISE float s120 = s117 + s119;
+        MATC_PRECISE vec4 f121 = texelFetch(matc_env_image, ivec2(i105, i114), 0);
+        MATC_PRECISE float s122 = f121.x * s116;
+        MATC_PRECISE vec4 f123 = texelFetch(matc_env_image, ivec2(i107, i114), 0);
+        MATC_PRECISE float s124 = f123.x * s101;
+        MATC_PRECISE float s125 = s122 + s124;
+        MATC_PRECISE float s126 = 1.0 - s102;
+        MATC_PRECISE float s127 = s120 * s126;
+        MATC_PRECISE float s128 = s125 * s102;
+        MATC_PRECISE float s129 = s127 + s128;
+        MATC_PRECISE float s130 = f115.y * s116;
+        MATC_PRECISE float s131 = f118.y * s101;
+        MATC_PRECISE float s132 = s130 + s131;
+        MATC_PRECISE float s133 = f121.y * s116;
+        MATC_PRECISE float s134 = f123.y * s101;
+        MATC_PRECISE float s135 = s133 + s134;
+        MATC_PRECISE float s136 = s132 * s126;
+        MATC_PRECISE float s137 = s135 * s102;
+        MATC_PRECISE float s138 = s136 + s137;
+        MATC_PRECISE float s139 = f115.z * s116;
+        MATC_PRECISE float s140 = f118.z * s101;
+        MATC_PRECISE float s141 = s139 + s140;
+        MATC_PRECISE float s142 = f121.z * s116;
+        MATC_PRECISE float s143 = f123.z * s101;
+        MATC_PRECISE float s144 = s142 + s143;
+        MATC_PRECISE float s145 = s141 * s126;
+        MATC_PRECISE float s146 = s144 * s102;
+        MATC_PRECISE float s147 = s145 + s146;
+        MATC_PRECISE float s148 = b84 ? s129 : uintBitsToFloat(0x7fc00000u);
+        MATC_PRECISE float s149 = b84 ? s138 : uintBitsToFloat(0x7fc00000u);
+        MATC_PRECISE float s150 = b84 ? s147 : uintBitsToFloat(0x7fc00000u);
+        v62 = vec3(s148, s149, s150);
     }
-    MATC_PRECISE vec3 v83;
+    MATC_PRECISE vec3 v151;
     if (matc_env_kind == 0) {
-        v83 = matc_env_color;
+        v151 = matc_env_color;
     }
     else if (matc_env_kind == 1) {
-        MATC_PRECISE float s84 = s.normal.z * 0.9;
-        MATC_PRECISE float s85 = s84 * 0.6666667;
-        MATC_PRECISE float s86 = 1.0 + s85;
-        MATC_PRECISE float s87 = s86 * 0.5;
-        MATC_PRECISE float s88 = matc_env_zenith.x - matc_env_ground.x;
-        MATC_PRECISE float s89 = s88 * s87;
-        MATC_PRECISE float s90 = matc_env_ground.x + s89;
-        MATC_PRECISE float s91 = matc_env_zenith.y - matc_env_ground.y;
-        MATC_PRECISE float s92 = s91 * s87;
-        MATC_PRECISE float s93 = matc_env_ground.y + s92;
-        MATC_PRECISE float s94 = matc_env_zenith.z - matc_env_ground.z;
-        MATC_PRECISE float s95 = s94 * s87;
-        MATC_PRECISE float s96 = matc_env_ground.z + s95;
-        v83 = vec3(s90, s93, s96);
+        MATC_PRECISE float s152 = s.normal.z * 0.9;
+        MATC_PRECISE float s153 = s152 * 0.6666667;
+        MATC_PRECISE float s154 = 1.0 + s153;
+        MATC_PRECISE float s155 = s154 * 0.5;
+        MATC_PRECISE float s156 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s157 = s156 * s155;
+        MATC_PRECISE float s158 = matc_env_ground.x + s157;
+        MATC_PRECISE float s159 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s160 = s159 * s155;
+        MATC_PRECISE float s161 = matc_env_ground.y + s160;
+        MATC_PRECISE float s162 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s163 = s162 * s155;
+        MATC_PRECISE float s164 = matc_env_ground.z + s163;
+        v151 = vec3(s158, s161, s164);
     }
     else {
-        v83 = matc_env_irradiance;
+        v151 = matc_env_irradiance;
     }
-    MATC_PRECISE float s97 = 0.8 * v62.x;
-    MATC_PRECISE float s98 = 0.2 * v83.x;
-    MATC_PRECISE float s99 = s97 + s98;
-    MATC_PRECISE float s100 = 0.8 * v62.y;
-    MATC_PRECISE float s101 = 0.2 * v83.y;
-    MATC_PRECISE float s102 = s100 + s101;
-    MATC_PRECISE float s103 = 0.8 * v62.z;
-    MATC_PRECISE float s104 = 0.2 * v83.z;
-    MATC_PRECISE float s105 = s103 + s104;
-    MATC_PRECISE vec3 t106 = vec3(s99, s102, s105);
-    MATC_PRECISE float s107 = s54 * s54;
-    MATC_PRECISE float s108 = 1.0 - s107;
-    MATC_PRECISE float s109 = 0.56532305 * s108;
-    MATC_PRECISE float s110 = 1.0 - s109;
-    MATC_PRECISE float s111 = matc_relu(s110);
-    MATC_PRECISE float s112 = sqrt(s111);
-    MATC_PRECISE float s113 = -0.7518797 * s.eye.x;
-    MATC_PRECISE float s114 = 0.7518797 * s54;
-    MATC_PRECISE float s115 = s114 - s112;
-    MATC_PRECISE float s116 = s115 * s.normal.x;
-    MATC_PRECISE float s117 = s113 + s116;
-    MATC_PRECISE float s118 = -0.7518797 * s.eye.y;
-    MATC_PRECISE float s119 = s115 * s.normal.y;
-    MATC_PRECISE float s120 = s118 + s119;
-    MATC_PRECISE float s121 = -0.7518797 * s.eye.z;
-    MATC_PRECISE float s122 = s115 * s.normal.z;
-    MATC_PRECISE float s123 = s121 + s122;
-    bool b124 = s110 < 0.0;
-    MATC_PRECISE float s125 = b124 ? s57 : s117;
-    MATC_PRECISE float s126 = b124 ? s59 : s120;
-    MATC_PRECISE float s127 = b124 ? s61 : s123;
-    MATC_PRECISE vec3 v128;
-    if (matc_env_kind == 0) {
-        v128 = matc_env_color;
-    }
-    else if (matc_env_kind == 1) {
-        MATC_PRECISE float s129 = 1.0 + s127;
-        MATC_PRECISE float s130 = s129 * 0.5;
-        MATC_PRECISE float s131 = matc_env_zenith.x - matc_env_ground.x;
-        MATC_PRECISE float s132 = s131 * s130;
-        MATC_PRECISE float s133 = matc_env_ground.x + s132;
-        MATC_PRECISE float s134 = matc_env_zenith.y - matc_env_ground.y;
-        MATC_PRECISE float s135 = s134 * s130;
-        MATC_PRECISE float s136 = matc_env_ground.y + s135;
-        MATC_PRECISE float s137 = matc_env_zenith.z - matc_env_ground.z;
-        MATC_PRECISE float s138 = s137 * s130;
-        MATC_PRECISE float s139 = matc_env_ground.z + s138;
-        v128 = vec3(s133, s136, s139);
-    }
-    else {
-        MATC_PRECISE float s140 = matc_maximum(s127, -1.0);
-        MATC_PRECISE float s141 = matc_minimum(s140, 1.0);
-        MATC_PRECISE float s142 = matc_atan2(s126, s125);
-        MATC_PRECISE float s143 = s142 * 0.15915494;
-        MATC_PRECISE float s144 = 0.5 + s143;
-        MATC_PRECISE float s145 = matc_asin(s141);
-        MATC_PRECISE float s146 = s145 * 0.31830987;
-        MATC_PRECISE float s147 = 0.5 + s146;
-        MATC_PRECISE vec3 v148 = matc_sample4(matc_env_image, s144, s147, true, true).rgb;
-        v128 = v148;
-    }
-    MATC_PRECISE float s149 = -s.normal.x;
-    MATC_PRECISE float s150 = -s.normal.y;
-    MATC_PRECISE float s151 = -s.normal.z;
-    MATC_PRECISE float s152 = t106.x + v128.x;
-    MATC_PRECISE float s153 = t106.y + v128.y;
-    MATC_PRECISE float s154 = t106.z + v128.z;
-    MATC_PRECISE vec3 t155 = vec3(s152, s153, s154);
-    MATC_PRECISE float s156 = 1.5625 * s108;
-    MATC_PRECISE float s157 = 1.0 - s156;
-    MATC_PRECISE float s158 = matc_relu(s157);
-    MATC_PRECISE float s159 = sqrt(s158);
-    MATC_PRECISE float s160 = -1.25 * s.eye.x;
-    MATC_PRECISE float s161 = 1.25 * s54;
-    MATC_PRECISE float s162 = s161 - s159;
-    MATC_PRECISE float s163 = s162 * s.normal.x;
-    MATC_PRECISE float s164 = s160 + s163;
-    MATC_PRECISE float s165 = -1.25 * s.eye.y;
-    MATC_PRECISE float s166 = s162 * s.normal.y;
+    MATC_PRECISE float s165 = 0.8 * v62.x;
+    MATC_PRECISE float s166 = 0.2 * v151.x;
     MATC_PRECISE float s167 = s165 + s166;
-    MATC_PRECISE float s168 = -1.25 * s.eye.z;
-    MATC_PRECISE float s169 = s162 * s.normal.z;
+    MATC_PRECISE float s168 = 0.8 * v62.y;
+    MATC_PRECISE float s169 = 0.2 * v151.y;
     MATC_PRECISE float s170 = s168 + s169;
-    bool b171 = s157 < 0.0;
-    MATC_PRECISE float s172 = b171 ? s57 : s164;
-    MATC_PRECISE float s173 = b171 ? s59 : s167;
-    MATC_PRECISE float s174 = b171 ? s61 : s170;
-    MATC_PRECISE vec3 v175;
-    if (matc_env_kind == 0) {
-        v175 = matc_env_color;
-    }
-    else if (matc_env_kind == 1) {
-        MATC_PRECISE float s176 = 1.0 + s174;
-        MATC_PRECISE float s177 = s176 * 0.5;
-        MATC_PRECISE float s178 = matc_env_zenith.x - matc_env_ground.x;
-        MATC_PRECISE float s179 = s178 * s177;
-        MATC_PRECISE float s180 = matc_env_ground.x + s179;
-        MATC_PRECISE float s181 = matc_env_zenith.y - matc_env_ground.y;
-        MATC_PRECISE float s182 = s181 * s177;
-        MATC_PRECISE float s183 = matc_env_ground.y + s182;
-        MATC_PRECISE float s184 = matc_env_zenith.z - matc_env_ground.z;
-        MATC_PRECISE float s185 = s184 * s177;
-        MATC_PRECISE float s186 = matc_env_ground.z + s185;
-        v175 = vec3(s180, s183, s186);
-    }
-    else {
-        MATC_PRECISE float s187 = matc_maximum(s174, -1.0);
-        MATC_PRECISE float s188 = matc_minimum(s187, 1.0);
-        MATC_PRECISE float s189 = matc_atan2(s173, s172);
-        MATC_PRECISE float s190 = s189 * 0.15915494;
-        MATC_PRECISE float s191 = 0.5 + s190;
-        MATC_PRECISE float s192 = matc_asin(s188);
-        MATC_PRECISE float s193 = s192 * 0.31830987;
-        MATC_PRECISE float s194 = 0.5 + s193;
-        MATC_PRECISE vec3 v195 = matc_sample4(matc_env_image, s191, s194, true, true).rgb;
-        v175 = v195;
-    }
+    MATC_PRECISE float s171 = 0.8 * v62.z;
+    MATC_PRECISE float s172 = 0.2 * v151.z;
+    MATC_PRECISE float s173 = s171 + s172;
+    MATC_PRECISE vec3 t174 = vec3(s167, s170, s173);
+    MATC_PRECISE float s175 = s54 * s54;
+    MATC_PRECISE float s176 = 1.0 - s175;
+    MATC_PRECISE float s177 = 0.56532305 * s176;
+    MATC_PRECISE float s178 = 1.0 - s177;
+    MATC_PRECISE float s179 = matc_relu(s178);
+    MATC_PRECISE float s180 = sqrt(s179);
+    MATC_PRECISE float s181 = -0.7518797 * s.eye.x;
+    MATC_PRECISE float s182 = 0.7518797 * s54;
+    MATC_PRECISE float s183 = s182 - s180;
+    MATC_PRECISE float s184 = s183 * s.normal.x;
+    MATC_PRECISE float s185 = s181 + s184;
+    MATC_PRECISE float s186 = -0.7518797 * s.eye.y;
+    MATC_PRECISE float s187 = s183 * s.normal.y;
+    MATC_PRECISE float s188 = s186 + s187;
+    MATC_PRECISE float s189 = -0.7518797 * s.eye.z;
+    MATC_PRECISE float s190 = s183 * s.normal.z;
+    MATC_PRECISE float s191 = s189 + s190;
+    bool b192 = s178 < 0.0;
+    MATC_PRECISE float s193 = b192 ? s57 : s185;
+    MATC_PRECISE float s194 = b192 ? s59 : s188;
+    MATC_PRECISE float s195 = b192 ? s61 : s191;
     MATC_PRECISE vec3 v196;
     if (matc_env_kind == 0) {
         v196 = matc_env_color;
     }
     else if (matc_env_kind == 1) {
-        MATC_PRECISE float s197 = s151 * 0.95;
-        MATC_PRECISE float s198 = s197 * 0.6666667;
-        MATC_PRECISE float s199 = 1.0 + s198;
-        MATC_PRECISE float s200 = s199 * 0.5;
-        MATC_PRECISE float s201 = matc_env_zenith.x - matc_env_ground.x;
-        MATC_PRECISE float s202 = s201 * s200;
-        MATC_PRECISE float s203 = matc_env_ground.x + s202;
-        MATC_PRECISE float s204 = matc_env_zenith.y - matc_env_ground.y;
-        MATC_PRECISE float s205 = s204 * s200;
-        MATC_PRECISE float s206 = matc_env_ground.y + s205;
-        MATC_PRECISE float s207 = matc_env_zenith.z - matc_env_ground.z;
-        MATC_PRECISE float s208 = s207 * s200;
-        MATC_PRECISE float s209 = matc_env_ground.z + s208;
-        v196 = vec3(s203, s206, s209);
+        MATC_PRECISE float s197 = 1.0 + s195;
+        MATC_PRECISE float s198 = s197 * 0.5;
+        MATC_PRECISE float s199 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s200 = s199 * s198;
+        MATC_PRECISE float s201 = matc_env_ground.x + s200;
+        MATC_PRECISE float s202 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s203 = s202 * s198;
+        MATC_PRECISE float s204 = matc_env_ground.y + s203;
+        MATC_PRECISE float s205 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s206 = s205 * s198;
+        MATC_PRECISE float s207 = matc_env_ground.z + s206;
+        v196 = vec3(s201, s204, s207);
     }
     else {
-        v196 = matc_env_irradiance;
+        MATC_PRECISE float s208 = matc_maximum(s195, -1.0);
+        MATC_PRECISE float s209 = matc_minimum(s208, 1.0);
+        MATC_PRECISE float s210 = matc_atan2(s194, s193);
+        MATC_PRECISE float s211 = s210 * 0.15915494;
+        MATC_PRECISE float s212 = 0.5 + s211;
+        MATC_PRECISE float s213 = matc_asin(s209);
+        MATC_PRECISE float s214 = s213 * 0.31830987;
+        MATC_PRECISE float s215 = 0.5 + s214;
+        bool b216 = !(isnan(s212) || isinf(s212));
+        bool b217 = !(isnan(s215) || isinf(s215));
+        bool b218 = b216 && b217;
+        MATC_PRECISE float s219 = b218 ? s212 : 0.0;
+        MATC_PRECISE float s220 = b218 ? s215 : 0.0;
+        MATC_PRECISE float s221 = floor(s219);
+        MATC_PRECISE float s222 = s219 - s221;
+        bool b223 = s222 >= 1.0;
+        MATC_PRECISE float s224 = b223 ? 0.0 : s222;
+        MATC_PRECISE float s225 = matc_maximum(s220, 0.0);
+        MATC_PRECISE float s226 = matc_minimum(s225, 1.0);
+        MATC_PRECISE float s227 = float(textureSize(matc_env_image, 0).x);
+        MATC_PRECISE float s228 = s224 * s227;
+        MATC_PRECISE float s229 = s228 - 0.5;
+        MATC_PRECISE float s230 = float(textureSize(matc_env_image, 0).y);
+        MATC_PRECISE float s231 = s226 * s230;
+        MATC_PRECISE float s232 = s231 - 0.5;
+        MATC_PRECISE float s233 = floor(s229);
+        MATC_PRECISE float s234 = floor(s232);
+        MATC_PRECISE float s235 = s229 - s233;
+        MATC_PRECISE float s236 = s232 - s234;
+        int i237 = int(s233);
+        int i238 = i237 + textureSize(matc_env_image, 0).x;
+        int i239 = i238 % textureSize(matc_env_image, 0).x;
+        int i240 = i239 + 1;
+        int i241 = i240 % textureSize(matc_env_image, 0).x;
+        int i242 = int(s234);
+        int i243 = textureSize(matc_env_image, 0).y - 1;
+        int i244 = clamp(i242, 0, i243);
+        int i245 = i242 + 1;
+        int i246 = clamp(i245, 0, i243);
+        int i247 = i243 - i244;
+        int i248 = i243 - i246;
+        MATC_PRECISE vec4 f249 = texelFetch(matc_env_image, ivec2(i239, i247), 0);
+        MATC_PRECISE float s250 = 1.0 - s235;
+        MATC_PRECISE float s251 = f249.x * s250;
+        MATC_PRECISE vec4 f252 = texelFetch(matc_env_image, ivec2(i241, i247), 0);
+        MATC_PRECISE float s253 = f252.x * s235;
+        MATC_PRECISE float s254 = s251 + s253;
+        MATC_PRECISE vec4 f255 = texelFetch(matc_env_image, ivec2(i239, i248), 0);
+        MATC_PRECISE float s256 = f255.x * s250;
+        MATC_PRECISE vec4 f257 = texelFetch(matc_env_image, ivec2(i241, i248), 0);
+        MATC_PRECISE float s258 = f257.x * s235;
+        MATC_PRECISE float s259 = s256 + s258;
+        MATC_PRECISE float s260 = 1.0 - s236;
+        MATC_PRECISE float s261 = s254 * s260;
+        MATC_PRECISE float s262 = s259 * s236;
+        MATC_PRECISE float s263 = s261 + s262;
+        MATC_PRECISE float s264 = f249.y * s250;
+        MATC_PRECISE float s265 = f252.y * s235;
+        MATC_PRECISE float s266 = s264 + s265;
+        MATC_PRECISE float s267 = f255.y * s250;
+        MATC_PRECISE float s268 = f257.y * s235;
+        MATC_PRECISE float s269 = s267 + s268;
+        MATC_PRECISE float s270 = s266 * s260;
+        MATC_PRECISE float s271 = s269 * s236;
+        MATC_PRECISE float s272 = s270 + s271;
+        MATC_PRECISE float s273 = f249.z * s250;
+        MATC_PRECISE float s274 = f252.z * s235;
+        MATC_PRECISE float s275 = s273 + s274;
+        MATC_PRECISE float s276 = f255.z * s250;
+        MATC_PRECISE float s277 = f257.z * s235;
+        MATC_PRECISE float s278 = s276 + s277;
+        MATC_PRECISE float s279 = s275 * s260;
+        MATC_PRECISE float s280 = s278 * s236;
+        MATC_PRECISE float s281 = s279 + s280;
+        MATC_PRECISE float s282 = b218 ? s263 : uintBitsToFloat(0x7fc00000u);
+        MATC_PRECISE float s283 = b218 ? s272 : uintBitsToFloat(0x7fc00000u);
+        MATC_PRECISE float s284 = b218 ? s281 : uintBitsToFloat(0x7fc00000u);
+        v196 = vec3(s282, s283, s284);
     }
-    MATC_PRECISE float s210 = 0.9 * v175.x;
-    MATC_PRECISE float s211 = 0.1 * v196.x;
-    MATC_PRECISE float s212 = s210 + s211;
-    MATC_PRECISE float s213 = 0.9 * v175.y;
-    MATC_PRECISE float s214 = 0.1 * v196.y;
-    MATC_PRECISE float s215 = s213 + s214;
-    MATC_PRECISE float s216 = 0.9 * v175.z;
-    MATC_PRECISE float s217 = 0.1 * v196.z;
-    MATC_PRECISE float s218 = s216 + s217;
-    MATC_PRECISE vec3 t219 = vec3(s212, s215, s218);
-    MATC_PRECISE float s220 = t155.x + t219.x;
-    MATC_PRECISE float s221 = t155.y + t219.y;
-    MATC_PRECISE float s222 = t155.z + t219.z;
-    MATC_PRECISE vec3 t223 = vec3(s220, s221, s222);   // env
-    MATC_PRECISE float s224 = t49.x + t223.x;
-    MATC_PRECISE float s225 = t49.y + t223.y;
-    MATC_PRECISE float s226 = t49.z + t223.z;
-    MATC_PRECISE vec3 t227 = vec3(s224, s225, s226);
-    return t227;
+    MATC_PRECISE float s285 = -s.normal.x;
+    MATC_PRECISE float s286 = -s.normal.y;
+    MATC_PRECISE float s287 = -s.normal.z;
+    MATC_PRECISE float s288 = t174.x + v196.x;
+    MATC_PRECISE float s289 = t174.y + v196.y;
+    MATC_PRECISE float s290 = t174.z + v196.z;
+    MATC_PRECISE vec3 t291 = vec3(s288, s289, s290);
+    MATC_PRECISE float s292 = 1.5625 * s176;
+    MATC_PRECISE float s293 = 1.0 - s292;
+    MATC_PRECISE float s294 = matc_relu(s293);
+    MATC_PRECISE float s295 = sqrt(s294);
+    MATC_PRECISE float s296 = -1.25 * s.eye.x;
+    MATC_PRECISE float s297 = 1.25 * s54;
+    MATC_PRECISE float s298 = s297 - s295;
+    MATC_PRECISE float s299 = s298 * s.normal.x;
+    MATC_PRECISE float s300 = s296 + s299;
+    MATC_PRECISE float s301 = -1.25 * s.eye.y;
+    MATC_PRECISE float s302 = s298 * s.normal.y;
+    MATC_PRECISE float s303 = s301 + s302;
+    MATC_PRECISE float s304 = -1.25 * s.eye.z;
+    MATC_PRECISE float s305 = s298 * s.normal.z;
+    MATC_PRECISE float s306 = s304 + s305;
+    bool b307 = s293 < 0.0;
+    MATC_PRECISE float s308 = b307 ? s57 : s300;
+    MATC_PRECISE float s309 = b307 ? s59 : s303;
+    MATC_PRECISE float s310 = b307 ? s61 : s306;
+    MATC_PRECISE vec3 v311;
+    if (matc_env_kind == 0) {
+        v311 = matc_env_color;
+    }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s312 = 1.0 + s310;
+        MATC_PRECISE float s313 = s312 * 0.5;
+        MATC_PRECISE float s314 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s315 = s314 * s313;
+        MATC_PRECISE float s316 = matc_env_ground.x + s315;
+        MATC_PRECISE float s317 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s318 = s317 * s313;
+        MATC_PRECISE float s319 = matc_env_ground.y + s318;
+        MATC_PRECISE float s320 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s321 = s320 * s313;
+        MATC_PRECISE float s322 = matc_env_ground.z + s321;
+        v311 = vec3(s316, s319, s322);
+    }
+    else {
+        MATC_PRECISE float s323 = matc_maximum(s310, -1.0);
+        MATC_PRECISE float s324 = matc_minimum(s323, 1.0);
+        MATC_PRECISE float s325 = matc_atan2(s309, s308);
+        MATC_PRECISE float s326 = s325 * 0.15915494;
+        MATC_PRECISE float s327 = 0.5 + s326;
+        MATC_PRECISE float s328 = matc_asin(s324);
+        MATC_PRECISE float s329 = s328 * 0.31830987;
+        MATC_PRECISE float s330 = 0.5 + s329;
+        bool b331 = !(isnan(s327) || isinf(s327));
+        bool b332 = !(isnan(s330) || isinf(s330));
+        bool b333 = b331 && b332;
+        MATC_PRECISE float s334 = b333 ? s327 : 0.0;
+        MATC_PRECISE float s335 = b333 ? s330 : 0.0;
+        MATC_PRECISE float s336 = floor(s334);
+        MATC_PRECISE float s337 = s334 - s336;
+        bool b338 = s337 >= 1.0;
+        MATC_PRECISE float s339 = b338 ? 0.0 : s337;
+        MATC_PRECISE float s340 = matc_maximum(s335, 0.0);
+        MATC_PRECISE float s341 = matc_minimum(s340, 1.0);
+        MATC_PRECISE float s342 = float(textureSize(matc_env_image, 0).x);
+        MATC_PRECISE float s343 = s339 * s342;
+        MATC_PRECISE float s344 = s343 - 0.5;
+        MATC_PRECISE float s345 = float(textureSize(matc_env_image, 0).y);
+        MATC_PRECISE float s346 = s341 * s345;
+        MATC_PRECISE float s347 = s346 - 0.5;
+        MATC_PRECISE float s348 = floor(s344);
+        MATC_PRECISE float s349 = floor(s347);
+        MATC_PRECISE float s350 = s344 - s348;
+        MATC_PRECISE float s351 = s347 - s349;
+        int i352 = int(s348);
+        int i353 = i352 + textureSize(matc_env_image, 0).x;
+        int i354 = i353 % textureSize(matc_env_image, 0).x;
+        int i355 = i354 + 1;
+        int i356 = i355 % textureSize(matc_env_image, 0).x;
+        int i357 = int(s349);
+        int i358 = textureSize(matc_env_image, 0).y - 1;
+        int i359 = clamp(i357, 0, i358);
+        int i360 = i357 + 1;
+        int i361 = clamp(i360, 0, i358);
+        int i362 = i358 - i359;
+        int i363 = i358 - i361;
+        MATC_PRECISE vec4 f364 = texelFetch(matc_env_image, ivec2(i354, i362), 0);
+        MATC_PRECISE float s365 = 1.0 - s350;
+        MATC_PRECISE float s366 = f364.x * s365;
+        MATC_PRECISE vec4 f367 = texelFetch(matc_env_image, ivec2(i356, i362), 0);
+        MATC_PRECISE float s368 = f367.x * s350;
+        MATC_PRECISE float s369 = s366 + s368;
+        MATC_PRECISE vec4 f370 = texelFetch(matc_env_image, ivec2(i354, i363), 0);
+        MATC_PRECISE float s371 = f370.x * s365;
+        MATC_PRECISE vec4 f372 = texelFetch(matc_env_image, ivec2(i356, i363), 0);
+        MATC_PRECISE float s373 = f372.x * s350;
+        MATC_PRECISE float s374 = s371 + s373;
+        MATC_PRECISE float s375 = 1.0 - s351;
+        MATC_PRECISE float s376 = s369 * s375;
+        MATC_PRECISE float s377 = s374 * s351;
+        MATC_PRECISE float s378 = s376 + s377;
+        MATC_PRECISE float s379 = f364.y * s365;
+        MATC_PRECISE float s380 = f367.y * s350;
+        MATC_PRECISE float s381 = s379 + s380;
+        MATC_PRECISE float s382 = f370.y * s365;
+        MATC_PRECISE float s383 = f372.y * s350;
+        MATC_PRECISE float s384 = s382 + s383;
+        MATC_PRECISE float s385 = s381 * s375;
+        MATC_PRECISE float s386 = s384 * s351;
+        MATC_PRECISE float s387 = s385 + s386;
+        MATC_PRECISE float s388 = f364.z * s365;
+        MATC_PRECISE float s389 = f367.z * s350;
+        MATC_PRECISE float s390 = s388 + s389;
+        MATC_PRECISE float s391 = f370.z * s365;
+        MATC_PRECISE float s392 = f372.z * s350;
+        MATC_PRECISE float s393 = s391 + s392;
+        MATC_PRECISE float s394 = s390 * s375;
+        MATC_PRECISE float s395 = s393 * s351;
+        MATC_PRECISE float s396 = s394 + s395;
+        MATC_PRECISE float s397 = b333 ? s378 : uintBitsToFloat(0x7fc00000u);
+        MATC_PRECISE float s398 = b333 ? s387 : uintBitsToFloat(0x7fc00000u);
+        MATC_PRECISE float s399 = b333 ? s396 : uintBitsToFloat(0x7fc00000u);
+        v311 = vec3(s397, s398, s399);
+    }
+    MATC_PRECISE vec3 v400;
+    if (matc_env_kind == 0) {
+        v400 = matc_env_color;
+    }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s401 = s287 * 0.95;
+        MATC_PRECISE float s402 = s401 * 0.6666667;
+        MATC_PRECISE float s403 = 1.0 + s402;
+        MATC_PRECISE float s404 = s403 * 0.5;
+        MATC_PRECISE float s405 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s406 = s405 * s404;
+        MATC_PRECISE float s407 = matc_env_ground.x + s406;
+        MATC_PRECISE float s408 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s409 = s408 * s404;
+        MATC_PRECISE float s410 = matc_env_ground.y + s409;
+        MATC_PRECISE float s411 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s412 = s411 * s404;
+        MATC_PRECISE float s413 = matc_env_ground.z + s412;
+        v400 = vec3(s407, s410, s413);
+    }
+    else {
+        v400 = matc_env_irradiance;
+    }
+    MATC_PRECISE float s414 = 0.9 * v311.x;
+    MATC_PRECISE float s415 = 0.1 * v400.x;
+    MATC_PRECISE float s416 = s414 + s415;
+    MATC_PRECISE float s417 = 0.9 * v311.y;
+    MATC_PRECISE float s418 = 0.1 * v400.y;
+    MATC_PRECISE float s419 = s417 + s418;
+    MATC_PRECISE float s420 = 0.9 * v311.z;
+    MATC_PRECISE float s421 = 0.1 * v400.z;
+    MATC_PRECISE float s422 = s420 + s421;
+    MATC_PRECISE vec3 t423 = vec3(s416, s419, s422);
+    MATC_PRECISE float s424 = t291.x + t423.x;
+    MATC_PRECISE float s425 = t291.y + t423.y;
+    MATC_PRECISE float s426 = t291.z + t423.z;
+    MATC_PRECISE vec3 t427 = vec3(s424, s425, s426);   // env
+    MATC_PRECISE float s428 = t49.x + t427.x;
+    MATC_PRECISE float s429 = t49.y + t427.y;
+    MATC_PRECISE float s430 = t49.z + t427.z;
+    MATC_PRECISE vec3 t431 = vec3(s428, s429, s430);
+    return t431;
 }
 
 vec3 matc_every_fragment_color_back(MatcSurface s)
@@ -742,16 +887,46 @@ vec3 matc_every_fragment_color_back(MatcSurface s)
     MATC_PRECISE float s136 = t135.x * 2.0;
     MATC_PRECISE float s137 = t135.y * 2.0;
     MATC_PRECISE vec3 t138 = vec3(s136, s137, 0.0);
-    MATC_PRECISE vec3 v139 = matc_sample(matc_bitmap_4, t138.x, t138.y, false, ivec3(0, 1, 2));
-    MATC_PRECISE float s140 = matc_minimum(v139.x, 0.5);
-    MATC_PRECISE float s141 = matc_minimum(v139.y, 0.5);
-    MATC_PRECISE float s142 = matc_minimum(v139.z, 0.5);
-    MATC_PRECISE vec3 t143 = vec3(s140, s141, s142);
-    MATC_PRECISE float s144 = t134.x * t143.x;
-    MATC_PRECISE float s145 = t134.y * t143.y;
-    MATC_PRECISE float s146 = t134.z * t143.z;
-    MATC_PRECISE vec3 t147 = vec3(s144, s145, s146);
-    return t147;
+    bool b139 = !(isnan(t138.x) || isinf(t138.x));
+    bool b140 = !(isnan(t138.y) || isinf(t138.y));
+    bool b141 = b139 && b140;
+    MATC_PRECISE float s142 = b141 ? t138.x : 0.0;
+    MATC_PRECISE float s143 = b141 ? t138.y : 0.0;
+    MATC_PRECISE float s144 = floor(s142);
+    MATC_PRECISE float s145 = s142 - s144;
+    bool b146 = s145 >= 1.0;
+    MATC_PRECISE float s147 = b146 ? 0.0 : s145;
+    MATC_PRECISE float s148 = floor(s143);
+    MATC_PRECISE float s149 = s143 - s148;
+    bool b150 = s149 >= 1.0;
+    MATC_PRECISE float s151 = b150 ? 0.0 : s149;
+    MATC_PRECISE float s152 = float(textureSize(matc_bitmap_4, 0).x);
+    MATC_PRECISE float s153 = s147 * s152;
+    MATC_PRECISE float s154 = floor(s153);
+    int i155 = int(s154);
+    int i156 = textureSize(matc_bitmap_4, 0).x - 1;
+    int i157 = min(i155, i156);
+    MATC_PRECISE float s158 = float(textureSize(matc_bitmap_4, 0).y);
+    MATC_PRECISE float s159 = s151 * s158;
+    MATC_PRECISE float s160 = floor(s159);
+    int i161 = int(s160);
+    int i162 = textureSize(matc_bitmap_4, 0).y - 1;
+    int i163 = min(i161, i162);
+    int i164 = i162 - i163;
+    MATC_PRECISE vec4 f165 = texelFetch(matc_bitmap_4, ivec2(i157, i164), 0);
+    MATC_PRECISE float s166 = b141 ? f165.x : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE float s167 = b141 ? f165.y : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE float s168 = b141 ? f165.z : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE vec3 t169 = vec3(s166, s167, s168);   // tex
+    MATC_PRECISE float s170 = matc_minimum(t169.x, 0.5);
+    MATC_PRECISE float s171 = matc_minimum(t169.y, 0.5);
+    MATC_PRECISE float s172 = matc_minimum(t169.z, 0.5);
+    MATC_PRECISE vec3 t173 = vec3(s170, s171, s172);
+    MATC_PRECISE float s174 = t134.x * t173.x;
+    MATC_PRECISE float s175 = t134.y * t173.y;
+    MATC_PRECISE float s176 = t134.z * t173.z;
+    MATC_PRECISE vec3 t177 = vec3(s174, s175, s176);
+    return t177;
 }
 
 vec3 matc_every_fragment_displacement_front(MatcSurface s)
