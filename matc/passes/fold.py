@@ -16,8 +16,8 @@ Rules, applied to each fragment once its inputs are done (topological order):
    and -0.0 included, so folding can never change what a renderer shows:
    ``x*1``, ``1*x``, ``x/1``, ``x-(+0)``, ``x+(-0)``, ``(-0)+x``; fade with a
    control exactly 1 (gives A) or exactly 0 (gives B; ``-0.0 == 0`` selects B in
-   semantics.FADE too); ``min(x, +inf)``, ``max(x, -inf)``; a matrix whose 3x3
-   block is the identity (semantics.matrix is exact there).  Each constant
+   semantics.arithmetic's FADE too); ``min(x, +inf)``, ``max(x, -inf)``; a matrix whose 3x3
+   block is the identity (semantics.arithmetic.matrix is exact there).  Each constant
    must hold the identity value in all three channels.
    NOT identities, deliberately: ``x+(+0)`` (``-0.0 + 0.0`` is ``+0.0``),
    ``x-(-0)`` (the same sum), ``x*0`` (NaN and inf), ``0/x``.

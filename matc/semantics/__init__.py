@@ -16,14 +16,17 @@ Three namespaces realise it:
 
 Modules: :mod:`xp` (the contract, the scalar namespace), :mod:`arithmetic`
 (color, blender, clamp, matrix), :mod:`ramp`, :mod:`lighting` (light,
-volume, reflection, transparency), :mod:`surface` (view, geometry, texture,
-animation), :mod:`noise` (the noise fragment; its tables in
-:mod:`noise_tables`), :mod:`alternative`, and :mod:`table`, which maps each
-fragment type to its meaning and is what the folder, the evaluator and the
-GLSL writer look up.
+volume, reflection, transparency), :mod:`environment` (what the environment
+shows, its irradiance), :mod:`surface` (view, geometry, texture, animation),
+:mod:`bitmap` (the look-up of a texture or an image environment),
+:mod:`noise` (the noise fragment; its tables in :mod:`noise_tables`),
+:mod:`alternative`, and :mod:`table`, which maps each fragment type to its
+meaning and is what the folder, the evaluator and the GLSL writer look up.
 
-What stays two-sided is what the namespaces reach outside the arithmetic:
-looking up an environment or a bitmap, iterating over the scene's lights and
-the lattice walk of noise; each namespace provides those as primitives (see
-:mod:`xp`), and the GLSL ones live in ``matc/backends/glsl/lib/*.glsl``.
+What stays written once per namespace is what is a primitive of the
+namespace, not a meaning: the IEEE operations GLSL leaves open (division,
+minimum, maximum: library functions there), ``atan2``/``asin`` (numpy's libm;
+float kernels in GLSL, whose built-ins are too coarse), and the lattice walks
+of noise (numpy's is restructured for speed, GLSL's loops over the same
+tables; tests hold them to the same bits).
 """

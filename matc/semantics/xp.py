@@ -19,10 +19,12 @@ Namespaces that evaluate a surface also provide the scene (the folder's does
 not: those fragments are never constant): ``surface(name)`` (a triple:
 ``position``, ``normal``, ``eye``, ``view``), ``layer(name, channel)``,
 ``sum_lights(f)`` (the sum over the scene's lights of ``f(colour, L,
-attenuation)``, a triple, starting from zero), the environment's
-(:mod:`matc.semantics.environment`), ``atan2`` and ``asin``,
-``texture(frag, u, v)``, ``noise(base, x, y, z)`` (``base`` "perlin" or
-"point", NaN where a coordinate is not finite) and ``animation(label)``.
+attenuation)``, a triple, starting from zero), ``noise(base, x, y, z)``
+(``base`` "perlin" or "point", NaN where a coordinate is not finite),
+``animation(label)``, the environment's values and branch
+(:mod:`matc.semantics.environment`) with ``atan2`` and ``asin``, and the
+bitmaps' ``bitmap(frag)``, ``image_size``, ``texel`` with the integer steps of
+a look-up (:mod:`matc.semantics.bitmap`).
 """
 from __future__ import annotations
 

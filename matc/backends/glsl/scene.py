@@ -55,16 +55,15 @@ def declare_uniform(needs: "Needs", name: str, gtype: str, meaning: str, value=N
         elif isinstance(value, tuple):
             jv = list(value)
         needs.uniforms[name] = {"declaration": decl + ";", "name": name, "type": gtype,
-                                  "array": array or None, "meaning": meaning, "value": jv}
+                                "array": array or None, "meaning": meaning, "value": jv}
     return name
 
 
 def light_uniforms(needs: "Needs", context):
     from matc.runtime.context import normalize
-    ctx = context
-    if len(ctx.lights) > MAX_LIGHTS:
-        raise usage_error(f"the GLSL interface holds {MAX_LIGHTS} lights; the context has {len(ctx.lights)}")
-    lights = list(ctx.lights)
+    if len(context.lights) > MAX_LIGHTS:
+        raise usage_error(f"the GLSL interface holds {MAX_LIGHTS} lights; the context has {len(context.lights)}")
+    lights = list(context.lights)
     vecs, cols = [], []
     for li in lights:
         v = normalize(li.vector, "light direction") if li.kind == "directional" else li.vector
@@ -74,25 +73,24 @@ def light_uniforms(needs: "Needs", context):
     vecs += [(0.0, 0.0, 0.0, 0.0)] * pad
     cols += [(0.0, 0.0, 0.0)] * pad
     declare_uniform(needs, "matc_light_count", "int", f"how many of the lights are on (at most {MAX_LIGHTS})",
-             len(lights))
+                    len(lights))
     declare_uniform(needs, "matc_light_vector", "vec4", "per light: xyz = unit direction towards a directional "
-             "light (w = 0) or a point light's position (w = 1; attenuation 1/d^2)", vecs, MAX_LIGHTS)
+                    "light (w = 0) or a point light's position (w = 1; attenuation 1/d^2)", vecs, MAX_LIGHTS)
     declare_uniform(needs, "matc_light_color", "vec3", "per light: its colour", cols, MAX_LIGHTS)
 
 
 def environment_uniforms(needs: "Needs", context, image: bool):
     """The environment's uniforms; ``image``: also the sampler (only a look-up
     along a direction reads it; ambient light reads the precomputed mean)."""
-    ctx = context
-    env = ctx.environment
+    env = context.environment
     f3 = lambda v: tuple(float(c) for c in v)   # noqa: E731
     declare_uniform(needs, "matc_env_kind", "int", "environment: 0 uniform colour, 1 sky gradient in z, "
-             "2 equirectangular image (z up)", ENV_KINDS[env.kind])
+                    "2 equirectangular image (z up)", ENV_KINDS[env.kind])
     declare_uniform(needs, "matc_env_color", "vec3", "uniform environment colour", f3(env.color))
     declare_uniform(needs, "matc_env_zenith", "vec3", "sky colour straight up", f3(env.zenith))
     declare_uniform(needs, "matc_env_ground", "vec3", "sky colour straight down", f3(env.ground))
     if image:
         declare_uniform(needs, "matc_env_image", "sampler2D", "equirectangular environment: RGBA (grey as R = G = B), "
-                 "row 0 (the top, +z) at texel row 0; any filter and wrap (texels are fetched)")
+                        "row 0 (the top, +z) at texel row 0; any filter and wrap (texels are fetched)")
     declare_uniform(needs, "matc_env_irradiance", "vec3", "image environment: its cosine-weighted mean (the "
-             "ambient light it gives; matc.runtime.evaluate computes it)", (0.0, 0.0, 0.0))
+                    "ambient light it gives; matc.runtime.evaluate computes it)", (0.0, 0.0, 0.0))
