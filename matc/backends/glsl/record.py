@@ -22,7 +22,9 @@ from matc.backends.glsl.names import animation_uniform, bitmap_sampler, comment_
 from matc.semantics.lighting import point_light
 from matc.semantics.xp import SCALAR
 
-_PREFIX = {"float": "MATC_PRECISE float s", "int": "int i", "bool": "bool b", "vec4": "MATC_PRECISE vec4 f"}
+#: per kind of value: the GLSL declaration of its locals, and their names' prefix
+_LOCALS = {"float": ("MATC_PRECISE float", "s"), "int": ("int", "i"), "bool": ("bool", "b"),
+           "vec4": ("MATC_PRECISE vec4", "f")}
 
 
 class Expr:
@@ -125,29 +127,23 @@ class Recorder:
         return Expr(self, text, kind)
 
     def value(self, x, like: str = "float") -> Expr:
+        """``x`` as a node: a Python number is a literal (an int one where ``like`` is int)."""
         if isinstance(x, Expr):
             return x
-        return self.lit(x, "int" if like == "int" and isinstance(x, int) else "float"
-                        if not isinstance(x, bool) else "bool")
+        if isinstance(x, bool):
+            return self.lit(x, "bool")
+        return self.lit(x, "int" if like == "int" and isinstance(x, int) else "float")
 
-    def bind(self, text: str, kind: str, note: str = "") -> Expr:
+    def bind(self, text: str, kind: str) -> Expr:
         """Print ``text`` as a new local of ``kind`` (or the local that already
         holds it: every operation is pure); its name."""
         got = self.known.get((kind, text))
         if got is not None:
             return got
-        name = self.name(_PREFIX[kind].rsplit(" ", 1)[1])
-        self.lines.append(f"{self.indent}{_PREFIX[kind].rsplit(' ', 1)[0]} {name} = {text};{note}")
+        declaration, prefix = _LOCALS[kind]
+        name = self.name(prefix)
+        self.lines.append(f"{self.indent}{declaration} {name} = {text};")
         got = self.known[kind, text] = Expr(self, name, kind)
-        return got
-
-    def vec3(self, text: str) -> tuple:
-        """Bind a vec3 expression (once); its three components."""
-        got = self.known.get(("vec3", text))
-        if got is None:
-            name = self.name("v")
-            self.lines.append(f"{self.indent}MATC_PRECISE vec3 {name} = {text};")
-            got = self.known["vec3", text] = tuple(self.leaf(f"{name}.{c}") for c in "xyz")
         return got
 
     def binary(self, op: str, a, b) -> Expr:
