@@ -1,5 +1,5 @@
 """Run matc's GLSL on a real OpenGL driver: the compute-shader forms of
-backends/glsl.py on a headless moderngl context (EGL; Mesa llvmpipe on the
+matc.backends.glsl on a headless moderngl context (EGL; Mesa llvmpipe on the
 CPU here, a GPU where there is one).
 
 This is the ``gl`` bake engine and the test oracle for the GLSL back-end: the
@@ -191,7 +191,7 @@ def _bind_scene(shader, interface, material, context, dtype):
         unit += 1
     if "matc_env_irradiance" in shader and context.environment.kind == "image":
         ev = _Evaluator(material, {}, context, dtype)
-        shader["matc_env_irradiance"] = tuple(float(c) for c in ev.irradiance((0.0, 0.0, 1.0), ev.c(0.0)))
+        shader["matc_env_irradiance"] = tuple(float(c) for c in ev.env_mean())
     return textures
 
 

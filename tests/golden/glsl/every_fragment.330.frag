@@ -30,189 +30,7 @@ uniform vec3 matc_env_zenith = vec3(0.6, 0.7, 0.9);
 uniform vec3 matc_env_ground = vec3(0.2, 0.18, 0.15);
 uniform vec3 matc_env_irradiance = vec3(0.0, 0.0, 0.0);
 
-// Blender FADE: A*c + B*(1 - c), but exactly A where c == 1 and exactly B where
-// c == 0, so that an inf or NaN on the input faded out does not leak (inf * 0).
-vec3 matc_fade(vec3 a, vec3 b, vec3 c)
-{
-    MATC_PRECISE vec3 m = a * c + b * (1.0 - c);
-    return mix(mix(m, b, equal(c, vec3(0.0))), a, equal(c, vec3(1.0)));
-}
-
-// Blender DIVIDE: IEEE 754 division.  Compilers fold a division by a constant
-// 0.0, or of one, to 0.0 (Mesa does, in precise code too); here x / 0 is a
-// signed infinity, 0 / x a signed zero, 0 / 0 and inf / inf NaN, and NaN
-// propagates.  Only finite, non-zero operands reach the driver's division.
-float matc_divide1(float a, float b)
-{
-    uint sign = (floatBitsToUint(a) ^ floatBitsToUint(b)) & 0x80000000u;
-    if (isnan(a) || isnan(b) || (a == 0.0 && b == 0.0) || (isinf(a) && isinf(b)))
-        return uintBitsToFloat(0x7fc00000u);
-    if (b == 0.0 || isinf(a))
-        return uintBitsToFloat(sign | 0x7f800000u);
-    if (a == 0.0 || isinf(b))
-        return uintBitsToFloat(sign);
-    MATC_PRECISE float q = a / b;
-    return q;
-}
-vec3 matc_divide(vec3 a, vec3 b)
-{
-    return vec3(matc_divide1(a.x, b.x), matc_divide1(a.y, b.y), matc_divide1(a.z, b.z));
-}
-
-// Clamp min: IEEE 754-2019 minimum.  GLSL's min() leaves NaN and the sign of
-// zero to the driver; here NaN in gives NaN out and -0.0 is below +0.0.
-float matc_minimum1(float a, float b)
-{
-    if (isnan(a) || isnan(b))
-        return a + b;
-    if (a == b)
-        return floatBitsToInt(a) < 0 ? a : b;
-    return a < b ? a : b;
-}
-vec3 matc_minimum(vec3 a, vec3 b)
-{
-    return vec3(matc_minimum1(a.x, b.x), matc_minimum1(a.y, b.y), matc_minimum1(a.z, b.z));
-}
-
-// Clamp max: IEEE 754-2019 maximum (NaN propagates, +0.0 is above -0.0).
-float matc_maximum1(float a, float b)
-{
-    if (isnan(a) || isnan(b))
-        return a + b;
-    if (a == b)
-        return floatBitsToInt(a) < 0 ? b : a;
-    return a > b ? a : b;
-}
-vec3 matc_maximum(vec3 a, vec3 b)
-{
-    return vec3(matc_maximum1(a.x, b.x), matc_maximum1(a.y, b.y), matc_maximum1(a.z, b.z));
-}
-
-// np.maximum(x, 0): NaN propagates (GLSL's max() need not), +-0 gives +0.
-float matc_relu(float x)
-{
-    return isnan(x) ? x : (x > 0.0 ? x : 0.0);
-}
-
-// a.b summed left to right (dot() may be fused or reordered).
-float matc_dot(vec3 a, vec3 b)
-{
-    MATC_PRECISE float r = a.x * b.x + a.y * b.y + a.z * b.z;
-    return r;
-}
-
-// Light i seen from p: the unit direction towards it and its attenuation.
-void matc_light_at(int i, vec3 p, out vec3 L, out float att)
-{
-    vec4 lv = matc_light_vector[i];
-    if (lv.w == 0.0) {
-        L = lv.xyz;
-        att = 1.0;
-        return;
-    }
-    MATC_PRECISE vec3 d = lv.xyz - p;
-    MATC_PRECISE float d2 = matc_dot(d, d);
-    MATC_PRECISE float inv = 1.0 / sqrt(d2);
-    MATC_PRECISE vec3 dl = d * inv;
-    MATC_PRECISE float a = 1.0 / d2;
-    L = d2 > 0.0 ? dl : vec3(0.0);
-    att = d2 > 0.0 ? a : 0.0;
-}
-
-// Direct light at normal n with normal falloff f: (1 - f) of a flat surface,
-// max(0, n.L), and f of random normals over the hemisphere, (1 + n.L) / 4.
-vec3 matc_direct(vec3 p, vec3 n, float f)
-{
-    MATC_PRECISE vec3 total = vec3(0.0);
-    for (int i = 0; i < matc_light_count && i < 8; i++) {
-        vec3 L;
-        float att;
-        matc_light_at(i, p, L, att);
-        MATC_PRECISE float c = matc_dot(n, L);
-        MATC_PRECISE float d = (1.0 - f) * matc_relu(c) + f * (1.0 + c) * 0.25;
-        MATC_PRECISE float w = d * att;
-        total = total + matc_light_color[i] * w;
-    }
-    return total;
-}
-
-// Bitmap look-up at (u, v), as evaluate's sample: u rightwards, v upwards,
-// repeat (v clamps when clamp_v), bilinear between texel centres or the
-// nearest texel, texels fetched (so no driver filtering or wrap applies).
-// Image row 0 is the top and sits at texel row 0.  NaN/inf coordinates: NaN.
-vec4 matc_sample4(sampler2D img, float u, float v, bool filtered, bool clamp_v)
-{
-    if (isnan(u) || isinf(u) || isnan(v) || isinf(v))
-        return vec4(uintBitsToFloat(0x7fc00000u));
-    ivec2 size = textureSize(img, 0);
-    int W = size.x, H = size.y;
-    MATC_PRECISE float fu = u - floor(u);
-    if (fu >= 1.0)
-        fu = 0.0;
-    MATC_PRECISE float fv;
-    if (clamp_v) {
-        fv = clamp(v, 0.0, 1.0);
-    } else {
-        fv = v - floor(v);
-        if (fv >= 1.0)
-            fv = 0.0;
-    }
-    if (!filtered) {
-        MATC_PRECISE float sx = fu * float(W), sy = fv * float(H);
-        int ix = min(int(floor(sx)), W - 1);
-        int iy = min(int(floor(sy)), H - 1);
-        return texelFetch(img, ivec2(ix, H - 1 - iy), 0);
-    }
-    MATC_PRECISE float x = fu * float(W) - 0.5;
-    MATC_PRECISE float y = fv * float(H) - 0.5;
-    float x0 = floor(x), y0 = floor(y);
-    MATC_PRECISE float tx = x - x0;
-    MATC_PRECISE float ty = y - y0;
-    int ix0 = (int(x0) + W) % W;        // x0 >= -1: GLSL's % wants operands >= 0
-    int ix1 = (ix0 + 1) % W;
-    int iy0, iy1;
-    if (clamp_v) {
-        iy0 = clamp(int(y0), 0, H - 1);
-        iy1 = clamp(int(y0) + 1, 0, H - 1);
-    } else {
-        iy0 = (int(y0) + H) % H;
-        iy1 = (iy0 + 1) % H;
-    }
-    int r0 = H - 1 - iy0, r1 = H - 1 - iy1;
-    MATC_PRECISE vec4 a = texelFetch(img, ivec2(ix0, r0), 0) * (1.0 - tx) + texelFetch(img, ivec2(ix1, r0), 0) * tx;
-    MATC_PRECISE vec4 b = texelFetch(img, ivec2(ix0, r1), 0) * (1.0 - tx) + texelFetch(img, ivec2(ix1, r1), 0) * tx;
-    MATC_PRECISE vec4 r = a * (1.0 - ty) + b * ty;
-    return r;
-}
-
-
-// A texture fragment: components of the RGBA bitmap per channel (-1: none, 0).
-vec3 matc_sample(sampler2D img, float u, float v, bool filtered, ivec3 comps)
-{
-    if (isnan(u) || isinf(u) || isnan(v) || isinf(v))
-        return vec3(uintBitsToFloat(0x7fc00000u));
-    vec4 t = matc_sample4(img, u, v, filtered, false);
-    return vec3(comps.x < 0 ? 0.0 : t[comps.x], comps.y < 0 ? 0.0 : t[comps.y],
-                comps.z < 0 ? 0.0 : t[comps.z]);
-}
-
-// Ambient light at normal n: the environment's cosine-weighted mean over the
-// hemisphere (exact for uniform and sky; precomputed for an image).
-vec3 matc_irradiance(vec3 n, float f)
-{
-    if (matc_env_kind == 0)
-        return matc_env_color;
-    if (matc_env_kind == 1) {
-        MATC_PRECISE float nz = n.z * (1.0 - f * 0.5);
-        MATC_PRECISE float t = (1.0 + nz * 0.6666667) * 0.5;
-        MATC_PRECISE vec3 r = matc_env_ground + (matc_env_zenith - matc_env_ground) * t;
-        return r;
-    }
-    return matc_env_irradiance;
-}
-
-
-// Noise tables: matc/semantics/noise.py (Perlin's improved-noise permutation and gradients).
+// Noise tables: matc.semantics.noise_tables (Perlin's improved-noise permutation and gradients).
 const int matc_perm[256] = int[256](
     151, 160, 137, 91, 90, 15, 131, 13, 201, 95, 96, 53, 194, 233, 7, 225,
     140, 36, 103, 30, 69, 142, 8, 99, 37, 240, 21, 10, 23, 190, 6, 148,
@@ -234,13 +52,61 @@ const int matc_grad[48] = int[48](
     1, 1, 0, -1, 1, 0, 1, -1, 0, -1, -1, 0, 1, 0, 1, -1,
     0, 1, 1, 0, -1, -1, 0, -1, 0, 1, 1, 0, -1, 1, 0, 1,
     -1, 0, -1, -1, 1, 1, 0, 0, -1, 1, -1, 1, 0, 0, -1, -1);
+const float matc_period = 256.0;
+const int matc_point_salt[4] = int[4](1, 2, 3, 4);
+const float matc_point_jitter_scale = 0.00390625;
+const float matc_point_value_scale = 0.003921569;
+
+// xp.div: IEEE 754 division.  Compilers fold a division by a constant
+// 0.0, or of one, to 0.0 (Mesa does, in precise code too); here x / 0 is a
+// signed infinity, 0 / x a signed zero, 0 / 0 and inf / inf NaN, and NaN
+// propagates.  Only finite, non-zero operands reach the driver's division.
+float matc_divide(float a, float b)
+{
+    uint sign = (floatBitsToUint(a) ^ floatBitsToUint(b)) & 0x80000000u;
+    if (isnan(a) || isnan(b) || (a == 0.0 && b == 0.0) || (isinf(a) && isinf(b)))
+        return uintBitsToFloat(0x7fc00000u);
+    if (b == 0.0 || isinf(a))
+        return uintBitsToFloat(sign | 0x7f800000u);
+    if (a == 0.0 || isinf(b))
+        return uintBitsToFloat(sign);
+    MATC_PRECISE float q = a / b;
+    return q;
+}
+
+// xp.minimum: IEEE 754-2019 minimum.  GLSL's min() leaves NaN and the sign of
+// zero to the driver; here NaN in gives NaN out and -0.0 is below +0.0.
+float matc_minimum(float a, float b)
+{
+    if (isnan(a) || isnan(b))
+        return a + b;
+    if (a == b)
+        return floatBitsToInt(a) < 0 ? a : b;
+    return a < b ? a : b;
+}
+
+// xp.maximum: IEEE 754-2019 maximum (NaN propagates, +0.0 is above -0.0).
+float matc_maximum(float a, float b)
+{
+    if (isnan(a) || isnan(b))
+        return a + b;
+    if (a == b)
+        return floatBitsToInt(a) < 0 ? b : a;
+    return a > b ? a : b;
+}
+
+// xp.relu, numpy's maximum(x, 0): NaN propagates (GLSL's max() need not), +-0 gives +0.
+float matc_relu(float x)
+{
+    return isnan(x) ? x : (x > 0.0 ? x : 0.0);
+}
 
 // fmod(x, 256), in (-256, 256), exactly, as noise.wrap: for a power of
 // two it is x - 256 * trunc(x / 256), every step exact (GLSL's mod() is not
 // fmod: it rounds, and its result has the sign of y).
 float matc_wrap(float x)
 {
-    MATC_PRECISE float r = x - 256.0 * trunc(x / 256.0);
+    MATC_PRECISE float r = x - matc_period * trunc(x / matc_period);
     return r;
 }
 
@@ -299,128 +165,713 @@ float matc_point(vec3 p)
             for (int di = -1; di <= 1; di++) {
                 int h = matc_hash3(c.x + di, c.y + dj, c.z + dk);
                 MATC_PRECISE vec3 d = (vec3(float(di), float(dj), float(dk))
-                    + vec3(float(matc_perm[(h + 1) & 255]), float(matc_perm[(h + 2) & 255]),
-                           float(matc_perm[(h + 3) & 255])) * 0.00390625) - f;
+                    + vec3(float(matc_perm[(h + matc_point_salt[0]) & 255]), float(matc_perm[(h + matc_point_salt[1]) & 255]),
+                           float(matc_perm[(h + matc_point_salt[2]) & 255])) * matc_point_jitter_scale) - f;
                 MATC_PRECISE float dd = d.x * d.x + d.y * d.y + d.z * d.z;
                 if (dd < best) {
                     best = dd;
-                    value = float(matc_perm[(h + 4) & 255]) * 0.003921569;
+                    value = float(matc_perm[(h + matc_point_salt[3]) & 255]) * matc_point_value_scale;
                 }
             }
     return clamp(value, 0.0, 1.0);
 }
 
-// Noise fragment type 0: NaN where a coordinate is not finite (no lattice cell).
-vec3 matc_noise0(vec3 p)
+// xp.noise: the lattice walks at p, wrapped onto their period; NaN where a
+// coordinate is not finite (there is no lattice cell).
+float matc_noise_perlin(vec3 p)
 {
     if (any(isnan(p)) || any(isinf(p)))
-        return vec3(uintBitsToFloat(0x7fc00000u));
-    float n = matc_perlin(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
-    MATC_PRECISE float r = n * 0.5 + 0.5;
-    return vec3(r);
+        return uintBitsToFloat(0x7fc00000u);
+    return matc_perlin(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
 }
 
-// Noise fragment type 1: NaN where a coordinate is not finite (no lattice cell).
-vec3 matc_noise1(vec3 p)
+float matc_noise_point(vec3 p)
 {
     if (any(isnan(p)) || any(isinf(p)))
-        return vec3(uintBitsToFloat(0x7fc00000u));
-    float n = matc_perlin(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
-    MATC_PRECISE float r = n;
-    return vec3(r);
-}
-
-// Noise fragment type 2: NaN where a coordinate is not finite (no lattice cell).
-vec3 matc_noise2(vec3 p)
-{
-    if (any(isnan(p)) || any(isinf(p)))
-        return vec3(uintBitsToFloat(0x7fc00000u));
-    float n = matc_point(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
-    MATC_PRECISE float r = n;
-    return vec3(r);
-}
-
-// Noise fragment type 3: NaN where a coordinate is not finite (no lattice cell).
-vec3 matc_noise3(vec3 p)
-{
-    if (any(isnan(p)) || any(isinf(p)))
-        return vec3(uintBitsToFloat(0x7fc00000u));
-    float n = matc_point(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
-    MATC_PRECISE float r = n * 2.0 - 1.0;
-    return vec3(r);
+        return uintBitsToFloat(0x7fc00000u);
+    return matc_point(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
 }
 
 vec3 matc_every_fragment_color_front(MatcSurface s)
 {
-    MATC_PRECISE vec3 t0 = vec3(s.layer_vertex.x, s.layer_vertex.y, s.layer_vertex.z);   // pos
-    MATC_PRECISE vec3 t1 = (t0 * vec3(3.0));
-    MATC_PRECISE vec3 t2 = matc_noise0(t1);   // n0
-    MATC_PRECISE vec3 t3;   // sq
-    {
-        float v = t2.x;
-        if (isnan(v)) t3 = vec3(uintBitsToFloat(0x7fc00000u));
-        else if (v <= 0.0) t3 = vec3(0.0);
-        else if (v >= 1.0) t3 = vec3(1.0);
-        else if (v < 0.5) { t3 = (v - 0.0) <= (0.5 - v) ? vec3(0.0) : vec3(0.5019608); }
-        else if (v < 1.0) { t3 = (v - 0.5) <= (1.0 - v) ? vec3(0.5019608) : vec3(1.0); }
+    MATC_PRECISE float s1 = s.layer_vertex.x * 3.0;
+    MATC_PRECISE float s2 = s.layer_vertex.y * 3.0;
+    MATC_PRECISE float s3 = s.layer_vertex.z * 3.0;
+    MATC_PRECISE vec3 t4 = vec3(s1, s2, s3);
+    MATC_PRECISE float s5 = matc_noise_perlin(t4);
+    MATC_PRECISE float s6 = s5 * 0.5;
+    MATC_PRECISE float s7 = s6 + 0.5;
+    MATC_PRECISE vec3 t8 = vec3(s7, s7, s7);   // n0
+    int i9 = (0.0 <= t8.x && t8.x < 0.5) ? 0 : (0.5 <= t8.x && t8.x < 1.0) ? 1 : -1;
+    bool b10 = i9 >= 0;
+    int i11 = b10 ? i9 : 0;
+    int i12 = i11 + 1;
+    MATC_PRECISE float s13 = i11 == 0 ? 0.0 : i11 == 1 ? 0.5 : 1.0;
+    MATC_PRECISE float s14 = i12 == 0 ? 0.0 : i12 == 1 ? 0.5 : 1.0;
+    MATC_PRECISE float s15 = t8.x - s13;
+    MATC_PRECISE float s16 = s14 - t8.x;
+    bool b17 = s15 <= s16;
+    MATC_PRECISE float s18 = i11 == 0 ? 0.0 : i11 == 1 ? 0.5019608 : 1.0;
+    MATC_PRECISE float s19 = i12 == 0 ? 0.0 : i12 == 1 ? 0.5019608 : 1.0;
+    MATC_PRECISE float s20 = b17 ? s18 : s19;
+    MATC_PRECISE float s21 = b10 ? s20 : 1.0;
+    bool b22 = t8.x >= 1.0;
+    MATC_PRECISE float s23 = b22 ? 1.0 : s21;
+    bool b24 = t8.x <= 0.0;
+    MATC_PRECISE float s25 = b24 ? 0.0 : s23;
+    bool b26 = isnan(t8.x);
+    MATC_PRECISE float s27 = b26 ? uintBitsToFloat(0x7fc00000u) : s25;
+    MATC_PRECISE vec3 t28 = vec3(s27, s27, s27);   // sq
+    MATC_PRECISE vec3 t29 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
+    MATC_PRECISE float s30 = t29.x * 5.0;
+    MATC_PRECISE float s31 = t29.y * 5.0;
+    MATC_PRECISE vec3 t32 = vec3(s30, s31, 0.0);
+    MATC_PRECISE float s33 = matc_noise_perlin(t32);
+    MATC_PRECISE vec3 t34 = vec3(s33, s33, s33);   // n1
+    int i35 = (-1.0 <= t34.y && t34.y < 1.0) ? 0 : -1;
+    bool b36 = i35 >= 0;
+    int i37 = b36 ? i35 : 0;
+    int i38 = i37 + 1;
+    MATC_PRECISE float s39 = i37 == 0 ? -1.0 : 1.0;
+    MATC_PRECISE float s40 = i38 == 0 ? -1.0 : 1.0;
+    MATC_PRECISE float s41 = t34.y - s39;
+    MATC_PRECISE float s42 = s40 - s39;
+    MATC_PRECISE float s43 = matc_divide(s41, s42);
+    bool b44 = s39 == uintBitsToFloat(0xff800000u);
+    MATC_PRECISE float s45 = b44 ? 1.0 : s43;
+    bool b46 = s40 == uintBitsToFloat(0x7f800000u);
+    MATC_PRECISE float s47 = b46 ? 0.0 : s45;
+    MATC_PRECISE float s48 = i37 == 0 ? 1.0 : 0.0;
+    MATC_PRECISE float s49 = i38 == 0 ? 1.0 : 0.0;
+    MATC_PRECISE float s50 = 1.0 - s47;
+    MATC_PRECISE float s51 = s48 * s50;
+    MATC_PRECISE float s52 = s49 * s47;
+    MATC_PRECISE float s53 = s51 + s52;
+    bool b54 = s47 == 0.0;
+    bool b55 = s47 == 1.0;
+    MATC_PRECISE float s56 = b55 ? s49 : s53;
+    MATC_PRECISE float s57 = b54 ? s48 : s56;
+    MATC_PRECISE float s58 = b36 ? s57 : 0.0;
+    bool b59 = t34.y >= 1.0;
+    MATC_PRECISE float s60 = b59 ? 0.0 : s58;
+    bool b61 = t34.y <= -1.0;
+    MATC_PRECISE float s62 = b61 ? 1.0 : s60;
+    bool b63 = isnan(t34.y);
+    MATC_PRECISE float s64 = b63 ? uintBitsToFloat(0x7fc00000u) : s62;
+    MATC_PRECISE float s65 = 0.0 * s50;
+    MATC_PRECISE float s66 = 0.0 * s47;
+    MATC_PRECISE float s67 = s65 + s66;
+    MATC_PRECISE float s68 = b55 ? 0.0 : s67;
+    MATC_PRECISE float s69 = b54 ? 0.0 : s68;
+    MATC_PRECISE float s70 = b36 ? s69 : 0.0;
+    MATC_PRECISE float s71 = b59 ? 0.0 : s70;
+    MATC_PRECISE float s72 = b61 ? 0.0 : s71;
+    MATC_PRECISE float s73 = b63 ? uintBitsToFloat(0x7fc00000u) : s72;
+    MATC_PRECISE float s74 = i37 == 0 ? 0.0 : 1.0;
+    MATC_PRECISE float s75 = i38 == 0 ? 0.0 : 1.0;
+    MATC_PRECISE float s76 = s74 * s50;
+    MATC_PRECISE float s77 = s75 * s47;
+    MATC_PRECISE float s78 = s76 + s77;
+    MATC_PRECISE float s79 = b55 ? s75 : s78;
+    MATC_PRECISE float s80 = b54 ? s74 : s79;
+    MATC_PRECISE float s81 = b36 ? s80 : 1.0;
+    MATC_PRECISE float s82 = b59 ? 1.0 : s81;
+    MATC_PRECISE float s83 = b61 ? 0.0 : s82;
+    MATC_PRECISE float s84 = b63 ? uintBitsToFloat(0x7fc00000u) : s83;
+    MATC_PRECISE vec3 t85 = vec3(s64, s73, s84);   // li
+    MATC_PRECISE float s86 = matc_noise_point(s.layer_vertex);
+    MATC_PRECISE vec3 t87 = vec3(s86, s86, s86);   // n2
+    MATC_PRECISE float s88 = t28.x * t87.x;
+    MATC_PRECISE float s89 = 1.0 - t87.x;
+    MATC_PRECISE float s90 = t85.x * s89;
+    MATC_PRECISE float s91 = s88 + s90;
+    bool b92 = t87.x == 1.0;
+    bool b93 = t87.x == 0.0;
+    MATC_PRECISE float s94 = b93 ? t85.x : s91;
+    MATC_PRECISE float s95 = b92 ? t28.x : s94;
+    MATC_PRECISE float s96 = t28.y * t87.y;
+    MATC_PRECISE float s97 = 1.0 - t87.y;
+    MATC_PRECISE float s98 = t85.y * s97;
+    MATC_PRECISE float s99 = s96 + s98;
+    bool b100 = t87.y == 1.0;
+    bool b101 = t87.y == 0.0;
+    MATC_PRECISE float s102 = b101 ? t85.y : s99;
+    MATC_PRECISE float s103 = b100 ? t28.y : s102;
+    MATC_PRECISE float s104 = t28.z * t87.z;
+    MATC_PRECISE float s105 = 1.0 - t87.z;
+    MATC_PRECISE float s106 = t85.z * s105;
+    MATC_PRECISE float s107 = s104 + s106;
+    bool b108 = t87.z == 1.0;
+    bool b109 = t87.z == 0.0;
+    MATC_PRECISE float s110 = b109 ? t85.z : s107;
+    MATC_PRECISE float s111 = b108 ? t28.z : s110;
+    MATC_PRECISE vec3 t112 = vec3(s95, s103, s111);
+    MATC_PRECISE float s113 = t29.x * 2.0;
+    MATC_PRECISE float s114 = t29.y * 2.0;
+    MATC_PRECISE vec3 t115 = vec3(s113, s114, 0.0);
+    bool b116 = !(isnan(t115.x) || isinf(t115.x));
+    bool b117 = !(isnan(t115.y) || isinf(t115.y));
+    bool b118 = b116 && b117;
+    MATC_PRECISE float s119 = b118 ? t115.x : 0.0;
+    MATC_PRECISE float s120 = b118 ? t115.y : 0.0;
+    MATC_PRECISE float s121 = floor(s119);
+    MATC_PRECISE float s122 = s119 - s121;
+    bool b123 = s122 >= 1.0;
+    MATC_PRECISE float s124 = b123 ? 0.0 : s122;
+    MATC_PRECISE float s125 = floor(s120);
+    MATC_PRECISE float s126 = s120 - s125;
+    bool b127 = s126 >= 1.0;
+    MATC_PRECISE float s128 = b127 ? 0.0 : s126;
+    MATC_PRECISE float s129 = float(textureSize(matc_bitmap_4, 0).x);
+    MATC_PRECISE float s130 = s124 * s129;
+    MATC_PRECISE float s131 = floor(s130);
+    int i132 = int(s131);
+    int i133 = textureSize(matc_bitmap_4, 0).x - 1;
+    int i134 = min(i132, i133);
+    MATC_PRECISE float s135 = float(textureSize(matc_bitmap_4, 0).y);
+    MATC_PRECISE float s136 = s128 * s135;
+    MATC_PRECISE float s137 = floor(s136);
+    int i138 = int(s137);
+    int i139 = textureSize(matc_bitmap_4, 0).y - 1;
+    int i140 = min(i138, i139);
+    int i141 = i139 - i140;
+    MATC_PRECISE vec4 f142 = texelFetch(matc_bitmap_4, ivec2(i134, i141), 0);
+    MATC_PRECISE float s143 = b118 ? f142.x : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE float s144 = b118 ? f142.y : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE float s145 = b118 ? f142.z : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE vec3 t146 = vec3(s143, s144, s145);   // tex
+    MATC_PRECISE float s147 = t146.x * 0.5;
+    MATC_PRECISE float s148 = t146.y * 0.25;
+    MATC_PRECISE float s149 = s147 + s148;
+    MATC_PRECISE float s150 = t146.x * -1.0;
+    MATC_PRECISE float s151 = t146.z * 2.0;
+    MATC_PRECISE float s152 = s150 + s151;
+    MATC_PRECISE vec3 t153 = vec3(s149, t146.y, s152);   // m
+    int i154 = (0.0 <= s.view.z && s.view.z < 0.3) ? 0 : (0.3 <= s.view.z && s.view.z < 1.0) ? 1 : -1;
+    bool b155 = i154 >= 0;
+    int i156 = b155 ? i154 : 0;
+    int i157 = i156 + 1;
+    MATC_PRECISE float s158 = i156 == 0 ? 0.0 : i156 == 1 ? 0.3 : 1.0;
+    MATC_PRECISE float s159 = i157 == 0 ? 0.0 : i157 == 1 ? 0.3 : 1.0;
+    MATC_PRECISE float s160 = s.view.z - s158;
+    MATC_PRECISE float s161 = s159 - s158;
+    MATC_PRECISE float s162 = matc_divide(s160, s161);
+    bool b163 = s158 == uintBitsToFloat(0xff800000u);
+    MATC_PRECISE float s164 = b163 ? 1.0 : s162;
+    bool b165 = s159 == uintBitsToFloat(0x7f800000u);
+    MATC_PRECISE float s166 = b165 ? 0.0 : s164;
+    MATC_PRECISE float s167 = s166 * s166;
+    MATC_PRECISE float s168 = 2.0 * s166;
+    MATC_PRECISE float s169 = 3.0 - s168;
+    MATC_PRECISE float s170 = s167 * s169;
+    MATC_PRECISE float s171 = i156 == 0 ? 0.1 : i156 == 1 ? 0.5 : 0.9;
+    MATC_PRECISE float s172 = i157 == 0 ? 0.1 : i157 == 1 ? 0.5 : 0.9;
+    MATC_PRECISE float s173 = 1.0 - s170;
+    MATC_PRECISE float s174 = s171 * s173;
+    MATC_PRECISE float s175 = s172 * s170;
+    MATC_PRECISE float s176 = s174 + s175;
+    bool b177 = s170 == 0.0;
+    bool b178 = s170 == 1.0;
+    MATC_PRECISE float s179 = b178 ? s172 : s176;
+    MATC_PRECISE float s180 = b177 ? s171 : s179;
+    MATC_PRECISE float s181 = b155 ? s180 : 0.9;
+    bool b182 = s.view.z >= 1.0;
+    MATC_PRECISE float s183 = b182 ? 0.9 : s181;
+    bool b184 = s.view.z <= 0.0;
+    MATC_PRECISE float s185 = b184 ? 0.1 : s183;
+    bool b186 = isnan(s.view.z);
+    MATC_PRECISE float s187 = b186 ? uintBitsToFloat(0x7fc00000u) : s185;
+    MATC_PRECISE vec3 t188 = vec3(s187, s187, s187);   // sm
+    MATC_PRECISE float s189 = t153.x * matc_animation_pulse.x;
+    MATC_PRECISE float s190 = 1.0 - matc_animation_pulse.x;
+    MATC_PRECISE float s191 = t188.x * s190;
+    MATC_PRECISE float s192 = s189 + s191;
+    bool b193 = matc_animation_pulse.x == 1.0;
+    bool b194 = matc_animation_pulse.x == 0.0;
+    MATC_PRECISE float s195 = b194 ? t188.x : s192;
+    MATC_PRECISE float s196 = b193 ? t153.x : s195;
+    MATC_PRECISE float s197 = t153.y * matc_animation_pulse.y;
+    MATC_PRECISE float s198 = 1.0 - matc_animation_pulse.y;
+    MATC_PRECISE float s199 = t188.y * s198;
+    MATC_PRECISE float s200 = s197 + s199;
+    bool b201 = matc_animation_pulse.y == 1.0;
+    bool b202 = matc_animation_pulse.y == 0.0;
+    MATC_PRECISE float s203 = b202 ? t188.y : s200;
+    MATC_PRECISE float s204 = b201 ? t153.y : s203;
+    MATC_PRECISE float s205 = t153.z * matc_animation_pulse.z;
+    MATC_PRECISE float s206 = 1.0 - matc_animation_pulse.z;
+    MATC_PRECISE float s207 = t188.z * s206;
+    MATC_PRECISE float s208 = s205 + s207;
+    bool b209 = matc_animation_pulse.z == 1.0;
+    bool b210 = matc_animation_pulse.z == 0.0;
+    MATC_PRECISE float s211 = b210 ? t188.z : s208;
+    MATC_PRECISE float s212 = b209 ? t153.z : s211;
+    MATC_PRECISE vec3 t213 = vec3(s196, s204, s212);
+    MATC_PRECISE float s214 = t29.x * 7.0;
+    MATC_PRECISE float s215 = t29.y * 7.0;
+    MATC_PRECISE vec3 t216 = vec3(s214, s215, 0.0);
+    MATC_PRECISE float s217 = matc_noise_point(t216);
+    MATC_PRECISE float s218 = s217 * 2.0;
+    MATC_PRECISE float s219 = s218 - 1.0;
+    MATC_PRECISE vec3 t220 = vec3(s219, s219, s219);   // n3
+    MATC_PRECISE float s221 = t213.x * t220.x;
+    MATC_PRECISE float s222 = t213.y * t220.y;
+    MATC_PRECISE float s223 = t213.z * t220.z;
+    MATC_PRECISE vec3 t224 = vec3(s221, s222, s223);
+    bool b225 = !(isnan(t29.x) || isinf(t29.x));
+    bool b226 = !(isnan(t29.y) || isinf(t29.y));
+    bool b227 = b225 && b226;
+    MATC_PRECISE float s228 = b227 ? t29.x : 0.0;
+    MATC_PRECISE float s229 = b227 ? t29.y : 0.0;
+    MATC_PRECISE float s230 = floor(s228);
+    MATC_PRECISE float s231 = s228 - s230;
+    bool b232 = s231 >= 1.0;
+    MATC_PRECISE float s233 = b232 ? 0.0 : s231;
+    MATC_PRECISE float s234 = floor(s229);
+    MATC_PRECISE float s235 = s229 - s234;
+    bool b236 = s235 >= 1.0;
+    MATC_PRECISE float s237 = b236 ? 0.0 : s235;
+    MATC_PRECISE float s238 = float(textureSize(matc_bitmap_5, 0).x);
+    MATC_PRECISE float s239 = s233 * s238;
+    MATC_PRECISE float s240 = s239 - 0.5;
+    MATC_PRECISE float s241 = float(textureSize(matc_bitmap_5, 0).y);
+    MATC_PRECISE float s242 = s237 * s241;
+    MATC_PRECISE float s243 = s242 - 0.5;
+    MATC_PRECISE float s244 = floor(s240);
+    MATC_PRECISE float s245 = floor(s243);
+    MATC_PRECISE float s246 = s240 - s244;
+    MATC_PRECISE float s247 = s243 - s245;
+    int i248 = int(s244);
+    int i249 = i248 + textureSize(matc_bitmap_5, 0).x;
+    int i250 = i249 % textureSize(matc_bitmap_5, 0).x;
+    int i251 = i250 + 1;
+    int i252 = i251 % textureSize(matc_bitmap_5, 0).x;
+    int i253 = int(s245);
+    int i254 = i253 + textureSize(matc_bitmap_5, 0).y;
+    int i255 = i254 % textureSize(matc_bitmap_5, 0).y;
+    int i256 = i255 + 1;
+    int i257 = i256 % textureSize(matc_bitmap_5, 0).y;
+    int i258 = textureSize(matc_bitmap_5, 0).y - 1;
+    int i259 = i258 - i255;
+    int i260 = i258 - i257;
+    MATC_PRECISE vec4 f261 = texelFetch(matc_bitmap_5, ivec2(i250, i259), 0);
+    MATC_PRECISE float s262 = 1.0 - s246;
+    MATC_PRECISE float s263 = f261.y * s262;
+    MATC_PRECISE vec4 f264 = texelFetch(matc_bitmap_5, ivec2(i252, i259), 0);
+    MATC_PRECISE float s265 = f264.y * s246;
+    MATC_PRECISE float s266 = s263 + s265;
+    MATC_PRECISE vec4 f267 = texelFetch(matc_bitmap_5, ivec2(i250, i260), 0);
+    MATC_PRECISE float s268 = f267.y * s262;
+    MATC_PRECISE vec4 f269 = texelFetch(matc_bitmap_5, ivec2(i252, i260), 0);
+    MATC_PRECISE float s270 = f269.y * s246;
+    MATC_PRECISE float s271 = s268 + s270;
+    MATC_PRECISE float s272 = 1.0 - s247;
+    MATC_PRECISE float s273 = s266 * s272;
+    MATC_PRECISE float s274 = s271 * s247;
+    MATC_PRECISE float s275 = s273 + s274;
+    MATC_PRECISE float s276 = f261.x * s262;
+    MATC_PRECISE float s277 = f264.x * s246;
+    MATC_PRECISE float s278 = s276 + s277;
+    MATC_PRECISE float s279 = f267.x * s262;
+    MATC_PRECISE float s280 = f269.x * s246;
+    MATC_PRECISE float s281 = s279 + s280;
+    MATC_PRECISE float s282 = s278 * s272;
+    MATC_PRECISE float s283 = s281 * s247;
+    MATC_PRECISE float s284 = s282 + s283;
+    MATC_PRECISE float s285 = b227 ? s275 : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE float s286 = b227 ? s284 : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE float s287 = b227 ? 0.0 : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE vec3 t288 = vec3(s285, s286, s287);   // smooth
+    MATC_PRECISE float s289 = t288.x + 2.0;
+    MATC_PRECISE float s290 = t288.y + 2.0;
+    MATC_PRECISE float s291 = t288.z + 2.0;
+    MATC_PRECISE vec3 t292 = vec3(s289, s290, s291);
+    MATC_PRECISE float s293 = matc_divide(t224.x, t292.x);
+    MATC_PRECISE float s294 = matc_divide(t224.y, t292.y);
+    MATC_PRECISE float s295 = matc_divide(t224.z, t292.z);
+    MATC_PRECISE vec3 t296 = vec3(s293, s294, s295);
+    MATC_PRECISE float s297 = t112.x - t296.x;
+    MATC_PRECISE float s298 = t112.y - t296.y;
+    MATC_PRECISE float s299 = t112.z - t296.z;
+    MATC_PRECISE vec3 t300 = vec3(s297, s298, s299);   // mixed
+    MATC_PRECISE float s301 = matc_minimum(t300.x, 1.0);
+    MATC_PRECISE float s302 = matc_minimum(t300.y, 1.0);
+    MATC_PRECISE float s303 = matc_minimum(t300.z, 1.0);
+    MATC_PRECISE vec3 t304 = vec3(s301, s302, s303);
+    MATC_PRECISE float s305 = matc_maximum(t304.x, -1.0);
+    MATC_PRECISE float s306 = matc_maximum(t304.y, -1.0);
+    MATC_PRECISE float s307 = matc_maximum(t304.z, -1.0);
+    MATC_PRECISE vec3 t308 = vec3(s305, s306, s307);   // limited
+    MATC_PRECISE float s309 = 0.0;
+    MATC_PRECISE float s310 = 0.0;
+    MATC_PRECISE float s311 = 0.0;
+    for (int light312 = 0; light312 < matc_light_count && light312 < 8; light312++) {
+        bool b313 = matc_light_vector[light312].w == 0.0;
+        MATC_PRECISE float s314 = matc_light_vector[light312].x - s.position.x;
+        MATC_PRECISE float s315 = matc_light_vector[light312].y - s.position.y;
+        MATC_PRECISE float s316 = matc_light_vector[light312].z - s.position.z;
+        MATC_PRECISE float s317 = s314 * s314;
+        MATC_PRECISE float s318 = s315 * s315;
+        MATC_PRECISE float s319 = s317 + s318;
+        MATC_PRECISE float s320 = s316 * s316;
+        MATC_PRECISE float s321 = s319 + s320;
+        MATC_PRECISE float s322 = sqrt(s321);
+        MATC_PRECISE float s323 = matc_divide(1.0, s322);
+        bool b324 = s321 > 0.0;
+        MATC_PRECISE float s325 = s314 * s323;
+        MATC_PRECISE float s326 = b324 ? s325 : 0.0;
+        MATC_PRECISE float s327 = s315 * s323;
+        MATC_PRECISE float s328 = b324 ? s327 : 0.0;
+        MATC_PRECISE float s329 = s316 * s323;
+        MATC_PRECISE float s330 = b324 ? s329 : 0.0;
+        MATC_PRECISE float s331 = matc_divide(1.0, s321);
+        MATC_PRECISE float s332 = b324 ? s331 : 0.0;
+        MATC_PRECISE float s333 = b313 ? matc_light_vector[light312].x : s326;
+        MATC_PRECISE float s334 = b313 ? matc_light_vector[light312].y : s328;
+        MATC_PRECISE float s335 = b313 ? matc_light_vector[light312].z : s330;
+        MATC_PRECISE float s336 = b313 ? 1.0 : s332;
+        MATC_PRECISE float s337 = s.normal.x * s333;
+        MATC_PRECISE float s338 = s.normal.y * s334;
+        MATC_PRECISE float s339 = s337 + s338;
+        MATC_PRECISE float s340 = s.normal.z * s335;
+        MATC_PRECISE float s341 = s339 + s340;
+        MATC_PRECISE float s342 = matc_relu(s341);
+        MATC_PRECISE float s343 = 1.0 * s342;
+        MATC_PRECISE float s344 = 1.0 + s341;
+        MATC_PRECISE float s345 = 0.0 * s344;
+        MATC_PRECISE float s346 = s345 * 0.25;
+        MATC_PRECISE float s347 = s343 + s346;
+        MATC_PRECISE float s348 = s347 * s336;
+        MATC_PRECISE float s349 = matc_light_color[light312].x * s348;
+        MATC_PRECISE float s350 = matc_light_color[light312].y * s348;
+        MATC_PRECISE float s351 = matc_light_color[light312].z * s348;
+        s309 = s309 + s349;
+        s310 = s310 + s350;
+        s311 = s311 + s351;
     }
-    MATC_PRECISE vec3 t4 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
-    MATC_PRECISE vec3 t5 = (t4 * vec3(5.0));
-    MATC_PRECISE vec3 t6 = matc_noise1(t5);   // n1
-    MATC_PRECISE vec3 t7;   // li
-    {
-        float v = t6.y;
-        if (isnan(v)) t7 = vec3(uintBitsToFloat(0x7fc00000u));
-        else if (v <= -1.0) t7 = vec3(1.0, 0.0, 0.0);
-        else if (v >= 1.0) t7 = vec3(0.0, 0.0, 1.0);
-        else if (v < 1.0) { MATC_PRECISE float t = (v - -1.0) / (1.0 - -1.0); t7 = t == 0.0 ? vec3(1.0, 0.0, 0.0) : t == 1.0 ? vec3(0.0, 0.0, 1.0) : vec3(1.0, 0.0, 0.0) * (1.0 - t) + vec3(0.0, 0.0, 1.0) * t; }
+    MATC_PRECISE vec3 t352 = vec3(s309, s310, s311);
+    MATC_PRECISE vec3 v353;
+    if (matc_env_kind == 0) {
+        v353 = matc_env_color;
     }
-    MATC_PRECISE vec3 t8 = matc_noise2(t0);   // n2
-    MATC_PRECISE vec3 t9 = matc_fade(t3, t7, t8);
-    MATC_PRECISE vec3 t10 = (t4 * vec3(2.0));
-    MATC_PRECISE vec3 t11 = matc_sample(matc_bitmap_4, t10.x, t10.y, false, ivec3(0, 1, 2));   // tex
-    MATC_PRECISE vec3 t12 = vec3(t11.x * 0.5 + t11.y * 0.25, t11.y, t11.x * -1.0 + t11.z * 2.0);   // m
-    MATC_PRECISE vec3 t13;   // sm
-    {
-        float v = s.view.z;
-        if (isnan(v)) t13 = vec3(uintBitsToFloat(0x7fc00000u));
-        else if (v <= 0.0) t13 = vec3(0.1);
-        else if (v >= 1.0) t13 = vec3(0.9);
-        else if (v < 0.3) { MATC_PRECISE float t = (v - 0.0) / (0.3 - 0.0); t = t * t * (3.0 - 2.0 * t); t13 = t == 0.0 ? vec3(0.1) : t == 1.0 ? vec3(0.5) : vec3(0.1) * (1.0 - t) + vec3(0.5) * t; }
-        else if (v < 1.0) { MATC_PRECISE float t = (v - 0.3) / (1.0 - 0.3); t = t * t * (3.0 - 2.0 * t); t13 = t == 0.0 ? vec3(0.5) : t == 1.0 ? vec3(0.9) : vec3(0.5) * (1.0 - t) + vec3(0.9) * t; }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s354 = s.normal.z * 0.75;
+        MATC_PRECISE float s355 = s354 * 0.6666667;
+        MATC_PRECISE float s356 = 1.0 + s355;
+        MATC_PRECISE float s357 = s356 * 0.5;
+        MATC_PRECISE float s358 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s359 = s358 * s357;
+        MATC_PRECISE float s360 = matc_env_ground.x + s359;
+        MATC_PRECISE float s361 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s362 = s361 * s357;
+        MATC_PRECISE float s363 = matc_env_ground.y + s362;
+        MATC_PRECISE float s364 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s365 = s364 * s357;
+        MATC_PRECISE float s366 = matc_env_ground.z + s365;
+        v353 = vec3(s360, s363, s366);
     }
-    MATC_PRECISE vec3 t14 = matc_fade(t12, t13, matc_animation_pulse);
-    MATC_PRECISE vec3 t15 = (t4 * vec3(7.0));
-    MATC_PRECISE vec3 t16 = matc_noise3(t15);   // n3
-    MATC_PRECISE vec3 t17 = (t14 * t16);
-    MATC_PRECISE vec3 t18 = matc_sample(matc_bitmap_5, t4.x, t4.y, true, ivec3(1, 0, -1));   // smooth
-    MATC_PRECISE vec3 t19 = (t18 + vec3(2.0));
-    MATC_PRECISE vec3 t20 = matc_divide(t17, t19);
-    MATC_PRECISE vec3 t21 = (t9 - t20);   // mixed
-    MATC_PRECISE vec3 t22 = matc_minimum(t21, vec3(1.0));
-    MATC_PRECISE vec3 t23 = matc_maximum(t22, vec3(-1.0));   // limited
-    MATC_PRECISE vec3 t24 = vec3(0.0) + matc_direct(s.position, s.normal, 0.0);
-    MATC_PRECISE vec3 t25 = vec3(0.0) + matc_irradiance(s.normal, 0.5);
-    MATC_PRECISE vec3 t26 = (t24 + t25);
-    MATC_PRECISE vec3 t27 = vec3(0.0) + matc_direct(s.position, s.normal, 0.25) + matc_irradiance(s.normal, 0.25);
-    MATC_PRECISE vec3 t28 = (t26 + t27);   // lights
-    MATC_PRECISE vec3 t29 = (t23 * t28);
-    return t29;
+    else {
+        v353 = matc_env_irradiance;
+    }
+    MATC_PRECISE float s367 = 0.0 + v353.x;
+    MATC_PRECISE float s368 = 0.0 + v353.y;
+    MATC_PRECISE float s369 = 0.0 + v353.z;
+    MATC_PRECISE vec3 t370 = vec3(s367, s368, s369);
+    MATC_PRECISE float s371 = t352.x + t370.x;
+    MATC_PRECISE float s372 = t352.y + t370.y;
+    MATC_PRECISE float s373 = t352.z + t370.z;
+    MATC_PRECISE vec3 t374 = vec3(s371, s372, s373);
+    MATC_PRECISE float s375 = 0.0;
+    MATC_PRECISE float s376 = 0.0;
+    MATC_PRECISE float s377 = 0.0;
+    for (int light378 = 0; light378 < matc_light_count && light378 < 8; light378++) {
+        bool b379 = matc_light_vector[light378].w == 0.0;
+        MATC_PRECISE float s380 = matc_light_vector[light378].x - s.position.x;
+        MATC_PRECISE float s381 = matc_light_vector[light378].y - s.position.y;
+        MATC_PRECISE float s382 = matc_light_vector[light378].z - s.position.z;
+        MATC_PRECISE float s383 = s380 * s380;
+        MATC_PRECISE float s384 = s381 * s381;
+        MATC_PRECISE float s385 = s383 + s384;
+        MATC_PRECISE float s386 = s382 * s382;
+        MATC_PRECISE float s387 = s385 + s386;
+        MATC_PRECISE float s388 = sqrt(s387);
+        MATC_PRECISE float s389 = matc_divide(1.0, s388);
+        bool b390 = s387 > 0.0;
+        MATC_PRECISE float s391 = s380 * s389;
+        MATC_PRECISE float s392 = b390 ? s391 : 0.0;
+        MATC_PRECISE float s393 = s381 * s389;
+        MATC_PRECISE float s394 = b390 ? s393 : 0.0;
+        MATC_PRECISE float s395 = s382 * s389;
+        MATC_PRECISE float s396 = b390 ? s395 : 0.0;
+        MATC_PRECISE float s397 = matc_divide(1.0, s387);
+        MATC_PRECISE float s398 = b390 ? s397 : 0.0;
+        MATC_PRECISE float s399 = b379 ? matc_light_vector[light378].x : s392;
+        MATC_PRECISE float s400 = b379 ? matc_light_vector[light378].y : s394;
+        MATC_PRECISE float s401 = b379 ? matc_light_vector[light378].z : s396;
+        MATC_PRECISE float s402 = b379 ? 1.0 : s398;
+        MATC_PRECISE float s403 = s.normal.x * s399;
+        MATC_PRECISE float s404 = s.normal.y * s400;
+        MATC_PRECISE float s405 = s403 + s404;
+        MATC_PRECISE float s406 = s.normal.z * s401;
+        MATC_PRECISE float s407 = s405 + s406;
+        MATC_PRECISE float s408 = matc_relu(s407);
+        MATC_PRECISE float s409 = 0.75 * s408;
+        MATC_PRECISE float s410 = 1.0 + s407;
+        MATC_PRECISE float s411 = 0.25 * s410;
+        MATC_PRECISE float s412 = s411 * 0.25;
+        MATC_PRECISE float s413 = s409 + s412;
+        MATC_PRECISE float s414 = s413 * s402;
+        MATC_PRECISE float s415 = matc_light_color[light378].x * s414;
+        MATC_PRECISE float s416 = matc_light_color[light378].y * s414;
+        MATC_PRECISE float s417 = matc_light_color[light378].z * s414;
+        s375 = s375 + s415;
+        s376 = s376 + s416;
+        s377 = s377 + s417;
+    }
+    MATC_PRECISE vec3 v418;
+    if (matc_env_kind == 0) {
+        v418 = matc_env_color;
+    }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s419 = s.normal.z * 0.875;
+        MATC_PRECISE float s420 = s419 * 0.6666667;
+        MATC_PRECISE float s421 = 1.0 + s420;
+        MATC_PRECISE float s422 = s421 * 0.5;
+        MATC_PRECISE float s423 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s424 = s423 * s422;
+        MATC_PRECISE float s425 = matc_env_ground.x + s424;
+        MATC_PRECISE float s426 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s427 = s426 * s422;
+        MATC_PRECISE float s428 = matc_env_ground.y + s427;
+        MATC_PRECISE float s429 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s430 = s429 * s422;
+        MATC_PRECISE float s431 = matc_env_ground.z + s430;
+        v418 = vec3(s425, s428, s431);
+    }
+    else {
+        v418 = matc_env_irradiance;
+    }
+    MATC_PRECISE float s432 = s375 + v418.x;
+    MATC_PRECISE float s433 = s376 + v418.y;
+    MATC_PRECISE float s434 = s377 + v418.z;
+    MATC_PRECISE vec3 t435 = vec3(s432, s433, s434);
+    MATC_PRECISE float s436 = t374.x + t435.x;
+    MATC_PRECISE float s437 = t374.y + t435.y;
+    MATC_PRECISE float s438 = t374.z + t435.z;
+    MATC_PRECISE vec3 t439 = vec3(s436, s437, s438);   // lights
+    MATC_PRECISE float s440 = t308.x * t439.x;
+    MATC_PRECISE float s441 = t308.y * t439.y;
+    MATC_PRECISE float s442 = t308.z * t439.z;
+    MATC_PRECISE vec3 t443 = vec3(s440, s441, s442);
+    return t443;
 }
 
 vec3 matc_every_fragment_color_back(MatcSurface s)
 {
-    MATC_PRECISE vec3 t0 = vec3(0.0) + matc_direct(s.position, -s.normal, 0.0);
-    MATC_PRECISE vec3 t1 = vec3(0.0) + matc_irradiance(-s.normal, 0.0);
-    MATC_PRECISE vec3 t2 = (t0 + t1);
-    MATC_PRECISE vec3 t3 = vec3(0.0) + matc_direct(s.position, -s.normal, 1.0) + matc_irradiance(-s.normal, 1.0);
-    MATC_PRECISE vec3 t4 = (t2 + t3);   // backs
-    MATC_PRECISE vec3 t5 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
-    MATC_PRECISE vec3 t6 = (t5 * vec3(2.0));
-    MATC_PRECISE vec3 t7 = matc_sample(matc_bitmap_4, t6.x, t6.y, false, ivec3(0, 1, 2));   // tex
-    MATC_PRECISE vec3 t8 = matc_minimum(t7, vec3(0.5));
-    MATC_PRECISE vec3 t9 = (t4 * t8);
-    return t9;
+    MATC_PRECISE float s1 = -s.normal.x;
+    MATC_PRECISE float s2 = -s.normal.y;
+    MATC_PRECISE float s3 = -s.normal.z;
+    MATC_PRECISE float s4 = 0.0;
+    MATC_PRECISE float s5 = 0.0;
+    MATC_PRECISE float s6 = 0.0;
+    for (int light7 = 0; light7 < matc_light_count && light7 < 8; light7++) {
+        bool b8 = matc_light_vector[light7].w == 0.0;
+        MATC_PRECISE float s9 = matc_light_vector[light7].x - s.position.x;
+        MATC_PRECISE float s10 = matc_light_vector[light7].y - s.position.y;
+        MATC_PRECISE float s11 = matc_light_vector[light7].z - s.position.z;
+        MATC_PRECISE float s12 = s9 * s9;
+        MATC_PRECISE float s13 = s10 * s10;
+        MATC_PRECISE float s14 = s12 + s13;
+        MATC_PRECISE float s15 = s11 * s11;
+        MATC_PRECISE float s16 = s14 + s15;
+        MATC_PRECISE float s17 = sqrt(s16);
+        MATC_PRECISE float s18 = matc_divide(1.0, s17);
+        bool b19 = s16 > 0.0;
+        MATC_PRECISE float s20 = s9 * s18;
+        MATC_PRECISE float s21 = b19 ? s20 : 0.0;
+        MATC_PRECISE float s22 = s10 * s18;
+        MATC_PRECISE float s23 = b19 ? s22 : 0.0;
+        MATC_PRECISE float s24 = s11 * s18;
+        MATC_PRECISE float s25 = b19 ? s24 : 0.0;
+        MATC_PRECISE float s26 = matc_divide(1.0, s16);
+        MATC_PRECISE float s27 = b19 ? s26 : 0.0;
+        MATC_PRECISE float s28 = b8 ? matc_light_vector[light7].x : s21;
+        MATC_PRECISE float s29 = b8 ? matc_light_vector[light7].y : s23;
+        MATC_PRECISE float s30 = b8 ? matc_light_vector[light7].z : s25;
+        MATC_PRECISE float s31 = b8 ? 1.0 : s27;
+        MATC_PRECISE float s32 = s1 * s28;
+        MATC_PRECISE float s33 = s2 * s29;
+        MATC_PRECISE float s34 = s32 + s33;
+        MATC_PRECISE float s35 = s3 * s30;
+        MATC_PRECISE float s36 = s34 + s35;
+        MATC_PRECISE float s37 = matc_relu(s36);
+        MATC_PRECISE float s38 = 1.0 * s37;
+        MATC_PRECISE float s39 = 1.0 + s36;
+        MATC_PRECISE float s40 = 0.0 * s39;
+        MATC_PRECISE float s41 = s40 * 0.25;
+        MATC_PRECISE float s42 = s38 + s41;
+        MATC_PRECISE float s43 = s42 * s31;
+        MATC_PRECISE float s44 = matc_light_color[light7].x * s43;
+        MATC_PRECISE float s45 = matc_light_color[light7].y * s43;
+        MATC_PRECISE float s46 = matc_light_color[light7].z * s43;
+        s4 = s4 + s44;
+        s5 = s5 + s45;
+        s6 = s6 + s46;
+    }
+    MATC_PRECISE vec3 t47 = vec3(s4, s5, s6);
+    MATC_PRECISE vec3 v48;
+    if (matc_env_kind == 0) {
+        v48 = matc_env_color;
+    }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s49 = s3 * 1.0;
+        MATC_PRECISE float s50 = s49 * 0.6666667;
+        MATC_PRECISE float s51 = 1.0 + s50;
+        MATC_PRECISE float s52 = s51 * 0.5;
+        MATC_PRECISE float s53 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s54 = s53 * s52;
+        MATC_PRECISE float s55 = matc_env_ground.x + s54;
+        MATC_PRECISE float s56 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s57 = s56 * s52;
+        MATC_PRECISE float s58 = matc_env_ground.y + s57;
+        MATC_PRECISE float s59 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s60 = s59 * s52;
+        MATC_PRECISE float s61 = matc_env_ground.z + s60;
+        v48 = vec3(s55, s58, s61);
+    }
+    else {
+        v48 = matc_env_irradiance;
+    }
+    MATC_PRECISE float s62 = 0.0 + v48.x;
+    MATC_PRECISE float s63 = 0.0 + v48.y;
+    MATC_PRECISE float s64 = 0.0 + v48.z;
+    MATC_PRECISE vec3 t65 = vec3(s62, s63, s64);
+    MATC_PRECISE float s66 = t47.x + t65.x;
+    MATC_PRECISE float s67 = t47.y + t65.y;
+    MATC_PRECISE float s68 = t47.z + t65.z;
+    MATC_PRECISE vec3 t69 = vec3(s66, s67, s68);
+    MATC_PRECISE float s70 = 0.0;
+    MATC_PRECISE float s71 = 0.0;
+    MATC_PRECISE float s72 = 0.0;
+    for (int light73 = 0; light73 < matc_light_count && light73 < 8; light73++) {
+        bool b74 = matc_light_vector[light73].w == 0.0;
+        MATC_PRECISE float s75 = matc_light_vector[light73].x - s.position.x;
+        MATC_PRECISE float s76 = matc_light_vector[light73].y - s.position.y;
+        MATC_PRECISE float s77 = matc_light_vector[light73].z - s.position.z;
+        MATC_PRECISE float s78 = s75 * s75;
+        MATC_PRECISE float s79 = s76 * s76;
+        MATC_PRECISE float s80 = s78 + s79;
+        MATC_PRECISE float s81 = s77 * s77;
+        MATC_PRECISE float s82 = s80 + s81;
+        MATC_PRECISE float s83 = sqrt(s82);
+        MATC_PRECISE float s84 = matc_divide(1.0, s83);
+        bool b85 = s82 > 0.0;
+        MATC_PRECISE float s86 = s75 * s84;
+        MATC_PRECISE float s87 = b85 ? s86 : 0.0;
+        MATC_PRECISE float s88 = s76 * s84;
+        MATC_PRECISE float s89 = b85 ? s88 : 0.0;
+        MATC_PRECISE float s90 = s77 * s84;
+        MATC_PRECISE float s91 = b85 ? s90 : 0.0;
+        MATC_PRECISE float s92 = matc_divide(1.0, s82);
+        MATC_PRECISE float s93 = b85 ? s92 : 0.0;
+        MATC_PRECISE float s94 = b74 ? matc_light_vector[light73].x : s87;
+        MATC_PRECISE float s95 = b74 ? matc_light_vector[light73].y : s89;
+        MATC_PRECISE float s96 = b74 ? matc_light_vector[light73].z : s91;
+        MATC_PRECISE float s97 = b74 ? 1.0 : s93;
+        MATC_PRECISE float s98 = s1 * s94;
+        MATC_PRECISE float s99 = s2 * s95;
+        MATC_PRECISE float s100 = s98 + s99;
+        MATC_PRECISE float s101 = s3 * s96;
+        MATC_PRECISE float s102 = s100 + s101;
+        MATC_PRECISE float s103 = matc_relu(s102);
+        MATC_PRECISE float s104 = 0.0 * s103;
+        MATC_PRECISE float s105 = 1.0 + s102;
+        MATC_PRECISE float s106 = 1.0 * s105;
+        MATC_PRECISE float s107 = s106 * 0.25;
+        MATC_PRECISE float s108 = s104 + s107;
+        MATC_PRECISE float s109 = s108 * s97;
+        MATC_PRECISE float s110 = matc_light_color[light73].x * s109;
+        MATC_PRECISE float s111 = matc_light_color[light73].y * s109;
+        MATC_PRECISE float s112 = matc_light_color[light73].z * s109;
+        s70 = s70 + s110;
+        s71 = s71 + s111;
+        s72 = s72 + s112;
+    }
+    MATC_PRECISE vec3 v113;
+    if (matc_env_kind == 0) {
+        v113 = matc_env_color;
+    }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s114 = s3 * 0.5;
+        MATC_PRECISE float s115 = s114 * 0.6666667;
+        MATC_PRECISE float s116 = 1.0 + s115;
+        MATC_PRECISE float s117 = s116 * 0.5;
+        MATC_PRECISE float s118 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s119 = s118 * s117;
+        MATC_PRECISE float s120 = matc_env_ground.x + s119;
+        MATC_PRECISE float s121 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s122 = s121 * s117;
+        MATC_PRECISE float s123 = matc_env_ground.y + s122;
+        MATC_PRECISE float s124 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s125 = s124 * s117;
+        MATC_PRECISE float s126 = matc_env_ground.z + s125;
+        v113 = vec3(s120, s123, s126);
+    }
+    else {
+        v113 = matc_env_irradiance;
+    }
+    MATC_PRECISE float s127 = s70 + v113.x;
+    MATC_PRECISE float s128 = s71 + v113.y;
+    MATC_PRECISE float s129 = s72 + v113.z;
+    MATC_PRECISE vec3 t130 = vec3(s127, s128, s129);
+    MATC_PRECISE float s131 = t69.x + t130.x;
+    MATC_PRECISE float s132 = t69.y + t130.y;
+    MATC_PRECISE float s133 = t69.z + t130.z;
+    MATC_PRECISE vec3 t134 = vec3(s131, s132, s133);   // backs
+    MATC_PRECISE vec3 t135 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
+    MATC_PRECISE float s136 = t135.x * 2.0;
+    MATC_PRECISE float s137 = t135.y * 2.0;
+    MATC_PRECISE vec3 t138 = vec3(s136, s137, 0.0);
+    bool b139 = !(isnan(t138.x) || isinf(t138.x));
+    bool b140 = !(isnan(t138.y) || isinf(t138.y));
+    bool b141 = b139 && b140;
+    MATC_PRECISE float s142 = b141 ? t138.x : 0.0;
+    MATC_PRECISE float s143 = b141 ? t138.y : 0.0;
+    MATC_PRECISE float s144 = floor(s142);
+    MATC_PRECISE float s145 = s142 - s144;
+    bool b146 = s145 >= 1.0;
+    MATC_PRECISE float s147 = b146 ? 0.0 : s145;
+    MATC_PRECISE float s148 = floor(s143);
+    MATC_PRECISE float s149 = s143 - s148;
+    bool b150 = s149 >= 1.0;
+    MATC_PRECISE float s151 = b150 ? 0.0 : s149;
+    MATC_PRECISE float s152 = float(textureSize(matc_bitmap_4, 0).x);
+    MATC_PRECISE float s153 = s147 * s152;
+    MATC_PRECISE float s154 = floor(s153);
+    int i155 = int(s154);
+    int i156 = textureSize(matc_bitmap_4, 0).x - 1;
+    int i157 = min(i155, i156);
+    MATC_PRECISE float s158 = float(textureSize(matc_bitmap_4, 0).y);
+    MATC_PRECISE float s159 = s151 * s158;
+    MATC_PRECISE float s160 = floor(s159);
+    int i161 = int(s160);
+    int i162 = textureSize(matc_bitmap_4, 0).y - 1;
+    int i163 = min(i161, i162);
+    int i164 = i162 - i163;
+    MATC_PRECISE vec4 f165 = texelFetch(matc_bitmap_4, ivec2(i157, i164), 0);
+    MATC_PRECISE float s166 = b141 ? f165.x : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE float s167 = b141 ? f165.y : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE float s168 = b141 ? f165.z : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE vec3 t169 = vec3(s166, s167, s168);   // tex
+    MATC_PRECISE float s170 = matc_minimum(t169.x, 0.5);
+    MATC_PRECISE float s171 = matc_minimum(t169.y, 0.5);
+    MATC_PRECISE float s172 = matc_minimum(t169.z, 0.5);
+    MATC_PRECISE vec3 t173 = vec3(s170, s171, s172);
+    MATC_PRECISE float s174 = t134.x * t173.x;
+    MATC_PRECISE float s175 = t134.y * t173.y;
+    MATC_PRECISE float s176 = t134.z * t173.z;
+    MATC_PRECISE vec3 t177 = vec3(s174, s175, s176);
+    return t177;
 }
 
 in vec3 matc_in_position;

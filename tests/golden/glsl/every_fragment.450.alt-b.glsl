@@ -23,13 +23,57 @@ uniform int matc_env_kind = 0;
 uniform vec3 matc_env_color = vec3(0.2, 0.2, 0.2);
 uniform vec3 matc_env_zenith = vec3(0.6, 0.7, 0.9);
 uniform vec3 matc_env_ground = vec3(0.2, 0.18, 0.15);
-uniform sampler2D matc_env_image;
 uniform vec3 matc_env_irradiance = vec3(0.0, 0.0, 0.0);
+uniform sampler2D matc_env_image;
 uniform sampler2D matc_bitmap_4;
 
-// Clamp min: IEEE 754-2019 minimum.  GLSL's min() leaves NaN and the sign of
+// Noise tables: matc.semantics.noise_tables (Perlin's improved-noise permutation and gradients).
+const int matc_perm[256] = int[256](
+    151, 160, 137, 91, 90, 15, 131, 13, 201, 95, 96, 53, 194, 233, 7, 225,
+    140, 36, 103, 30, 69, 142, 8, 99, 37, 240, 21, 10, 23, 190, 6, 148,
+    247, 120, 234, 75, 0, 26, 197, 62, 94, 252, 219, 203, 117, 35, 11, 32,
+    57, 177, 33, 88, 237, 149, 56, 87, 174, 20, 125, 136, 171, 168, 68, 175,
+    74, 165, 71, 134, 139, 48, 27, 166, 77, 146, 158, 231, 83, 111, 229, 122,
+    60, 211, 133, 230, 220, 105, 92, 41, 55, 46, 245, 40, 244, 102, 143, 54,
+    65, 25, 63, 161, 1, 216, 80, 73, 209, 76, 132, 187, 208, 89, 18, 169,
+    200, 196, 135, 130, 116, 188, 159, 86, 164, 100, 109, 198, 173, 186, 3, 64,
+    52, 217, 226, 250, 124, 123, 5, 202, 38, 147, 118, 126, 255, 82, 85, 212,
+    207, 206, 59, 227, 47, 16, 58, 17, 182, 189, 28, 42, 223, 183, 170, 213,
+    119, 248, 152, 2, 44, 154, 163, 70, 221, 153, 101, 155, 167, 43, 172, 9,
+    129, 22, 39, 253, 19, 98, 108, 110, 79, 113, 224, 232, 178, 185, 112, 104,
+    218, 246, 97, 228, 251, 34, 242, 193, 238, 210, 144, 12, 191, 179, 162, 241,
+    81, 51, 145, 235, 249, 14, 239, 107, 49, 192, 214, 31, 181, 199, 106, 157,
+    184, 84, 204, 176, 115, 121, 50, 45, 127, 4, 150, 254, 138, 236, 205, 93,
+    222, 114, 67, 29, 24, 72, 243, 141, 128, 195, 78, 66, 215, 61, 156, 180);
+const int matc_grad[48] = int[48](
+    1, 1, 0, -1, 1, 0, 1, -1, 0, -1, -1, 0, 1, 0, 1, -1,
+    0, 1, 1, 0, -1, -1, 0, -1, 0, 1, 1, 0, -1, 1, 0, 1,
+    -1, 0, -1, -1, 1, 1, 0, 0, -1, 1, -1, 1, 0, 0, -1, -1);
+const float matc_period = 256.0;
+const int matc_point_salt[4] = int[4](1, 2, 3, 4);
+const float matc_point_jitter_scale = 0.00390625;
+const float matc_point_value_scale = 0.003921569;
+
+// xp.div: IEEE 754 division.  Compilers fold a division by a constant
+// 0.0, or of one, to 0.0 (Mesa does, in precise code too); here x / 0 is a
+// signed infinity, 0 / x a signed zero, 0 / 0 and inf / inf NaN, and NaN
+// propagates.  Only finite, non-zero operands reach the driver's division.
+float matc_divide(float a, float b)
+{
+    uint sign = (floatBitsToUint(a) ^ floatBitsToUint(b)) & 0x80000000u;
+    if (isnan(a) || isnan(b) || (a == 0.0 && b == 0.0) || (isinf(a) && isinf(b)))
+        return uintBitsToFloat(0x7fc00000u);
+    if (b == 0.0 || isinf(a))
+        return uintBitsToFloat(sign | 0x7f800000u);
+    if (a == 0.0 || isinf(b))
+        return uintBitsToFloat(sign);
+    MATC_PRECISE float q = a / b;
+    return q;
+}
+
+// xp.minimum: IEEE 754-2019 minimum.  GLSL's min() leaves NaN and the sign of
 // zero to the driver; here NaN in gives NaN out and -0.0 is below +0.0.
-float matc_minimum1(float a, float b)
+float matc_minimum(float a, float b)
 {
     if (isnan(a) || isnan(b))
         return a + b;
@@ -37,13 +81,9 @@ float matc_minimum1(float a, float b)
         return floatBitsToInt(a) < 0 ? a : b;
     return a < b ? a : b;
 }
-vec3 matc_minimum(vec3 a, vec3 b)
-{
-    return vec3(matc_minimum1(a.x, b.x), matc_minimum1(a.y, b.y), matc_minimum1(a.z, b.z));
-}
 
-// Clamp max: IEEE 754-2019 maximum (NaN propagates, +0.0 is above -0.0).
-float matc_maximum1(float a, float b)
+// xp.maximum: IEEE 754-2019 maximum (NaN propagates, +0.0 is above -0.0).
+float matc_maximum(float a, float b)
 {
     if (isnan(a) || isnan(b))
         return a + b;
@@ -51,122 +91,11 @@ float matc_maximum1(float a, float b)
         return floatBitsToInt(a) < 0 ? b : a;
     return a > b ? a : b;
 }
-vec3 matc_maximum(vec3 a, vec3 b)
-{
-    return vec3(matc_maximum1(a.x, b.x), matc_maximum1(a.y, b.y), matc_maximum1(a.z, b.z));
-}
 
-// np.maximum(x, 0): NaN propagates (GLSL's max() need not), +-0 gives +0.
+// xp.relu, numpy's maximum(x, 0): NaN propagates (GLSL's max() need not), +-0 gives +0.
 float matc_relu(float x)
 {
     return isnan(x) ? x : (x > 0.0 ? x : 0.0);
-}
-
-vec3 matc_relu3(vec3 x)
-{
-    return vec3(matc_relu(x.x), matc_relu(x.y), matc_relu(x.z));
-}
-
-// a.b summed left to right (dot() may be fused or reordered).
-float matc_dot(vec3 a, vec3 b)
-{
-    MATC_PRECISE float r = a.x * b.x + a.y * b.y + a.z * b.z;
-    return r;
-}
-
-// Light i seen from p: the unit direction towards it and its attenuation.
-void matc_light_at(int i, vec3 p, out vec3 L, out float att)
-{
-    vec4 lv = matc_light_vector[i];
-    if (lv.w == 0.0) {
-        L = lv.xyz;
-        att = 1.0;
-        return;
-    }
-    MATC_PRECISE vec3 d = lv.xyz - p;
-    MATC_PRECISE float d2 = matc_dot(d, d);
-    MATC_PRECISE float inv = 1.0 / sqrt(d2);
-    MATC_PRECISE vec3 dl = d * inv;
-    MATC_PRECISE float a = 1.0 / d2;
-    L = d2 > 0.0 ? dl : vec3(0.0);
-    att = d2 > 0.0 ? a : 0.0;
-}
-
-// Direct light at normal n with normal falloff f: (1 - f) of a flat surface,
-// max(0, n.L), and f of random normals over the hemisphere, (1 + n.L) / 4.
-vec3 matc_direct(vec3 p, vec3 n, float f)
-{
-    MATC_PRECISE vec3 total = vec3(0.0);
-    for (int i = 0; i < matc_light_count && i < 8; i++) {
-        vec3 L;
-        float att;
-        matc_light_at(i, p, L, att);
-        MATC_PRECISE float c = matc_dot(n, L);
-        MATC_PRECISE float d = (1.0 - f) * matc_relu(c) + f * (1.0 + c) * 0.25;
-        MATC_PRECISE float w = d * att;
-        total = total + matc_light_color[i] * w;
-    }
-    return total;
-}
-
-// Bitmap look-up at (u, v), as evaluate's sample: u rightwards, v upwards,
-// repeat (v clamps when clamp_v), bilinear between texel centres or the
-// nearest texel, texels fetched (so no driver filtering or wrap applies).
-// Image row 0 is the top and sits at texel row 0.  NaN/inf coordinates: NaN.
-vec4 matc_sample4(sampler2D img, float u, float v, bool filtered, bool clamp_v)
-{
-    if (isnan(u) || isinf(u) || isnan(v) || isinf(v))
-        return vec4(uintBitsToFloat(0x7fc00000u));
-    ivec2 size = textureSize(img, 0);
-    int W = size.x, H = size.y;
-    MATC_PRECISE float fu = u - floor(u);
-    if (fu >= 1.0)
-        fu = 0.0;
-    MATC_PRECISE float fv;
-    if (clamp_v) {
-        fv = clamp(v, 0.0, 1.0);
-    } else {
-        fv = v - floor(v);
-        if (fv >= 1.0)
-            fv = 0.0;
-    }
-    if (!filtered) {
-        MATC_PRECISE float sx = fu * float(W), sy = fv * float(H);
-        int ix = min(int(floor(sx)), W - 1);
-        int iy = min(int(floor(sy)), H - 1);
-        return texelFetch(img, ivec2(ix, H - 1 - iy), 0);
-    }
-    MATC_PRECISE float x = fu * float(W) - 0.5;
-    MATC_PRECISE float y = fv * float(H) - 0.5;
-    float x0 = floor(x), y0 = floor(y);
-    MATC_PRECISE float tx = x - x0;
-    MATC_PRECISE float ty = y - y0;
-    int ix0 = (int(x0) + W) % W;        // x0 >= -1: GLSL's % wants operands >= 0
-    int ix1 = (ix0 + 1) % W;
-    int iy0, iy1;
-    if (clamp_v) {
-        iy0 = clamp(int(y0), 0, H - 1);
-        iy1 = clamp(int(y0) + 1, 0, H - 1);
-    } else {
-        iy0 = (int(y0) + H) % H;
-        iy1 = (iy0 + 1) % H;
-    }
-    int r0 = H - 1 - iy0, r1 = H - 1 - iy1;
-    MATC_PRECISE vec4 a = texelFetch(img, ivec2(ix0, r0), 0) * (1.0 - tx) + texelFetch(img, ivec2(ix1, r0), 0) * tx;
-    MATC_PRECISE vec4 b = texelFetch(img, ivec2(ix0, r1), 0) * (1.0 - tx) + texelFetch(img, ivec2(ix1, r1), 0) * tx;
-    MATC_PRECISE vec4 r = a * (1.0 - ty) + b * ty;
-    return r;
-}
-
-
-// A texture fragment: components of the RGBA bitmap per channel (-1: none, 0).
-vec3 matc_sample(sampler2D img, float u, float v, bool filtered, ivec3 comps)
-{
-    if (isnan(u) || isinf(u) || isnan(v) || isinf(v))
-        return vec3(uintBitsToFloat(0x7fc00000u));
-    vec4 t = matc_sample4(img, u, v, filtered, false);
-    return vec3(comps.x < 0 ? 0.0 : t[comps.x], comps.y < 0 ? 0.0 : t[comps.y],
-                comps.z < 0 ? 0.0 : t[comps.z]);
 }
 
 // atan2 and asin to about 2e-7 (Cephes' float kernels): GLSL's built-ins are
@@ -216,102 +145,12 @@ float matc_asin(float x)
     return x < 0.0 ? -r : r;
 }
 
-// What the environment shows along unit direction d.
-vec3 matc_environment(vec3 d)
-{
-    if (matc_env_kind == 0)
-        return matc_env_color;
-    if (matc_env_kind == 1) {
-        MATC_PRECISE float t = (1.0 + d.z) * 0.5;
-        MATC_PRECISE vec3 r = matc_env_ground + (matc_env_zenith - matc_env_ground) * t;
-        return r;
-    }
-    MATC_PRECISE float u = 0.5 + matc_atan2(d.y, d.x) * 0.15915494;
-    MATC_PRECISE float v = 0.5 + matc_asin(clamp(d.z, -1.0, 1.0)) * 0.31830987;
-    return matc_sample4(matc_env_image, u, v, true, true).rgb;
-}
-
-
-// Ambient light at normal n: the environment's cosine-weighted mean over the
-// hemisphere (exact for uniform and sky; precomputed for an image).
-vec3 matc_irradiance(vec3 n, float f)
-{
-    if (matc_env_kind == 0)
-        return matc_env_color;
-    if (matc_env_kind == 1) {
-        MATC_PRECISE float nz = n.z * (1.0 - f * 0.5);
-        MATC_PRECISE float t = (1.0 + nz * 0.6666667) * 0.5;
-        MATC_PRECISE vec3 r = matc_env_ground + (matc_env_zenith - matc_env_ground) * t;
-        return r;
-    }
-    return matc_env_irradiance;
-}
-
-
-// The view direction e mirrored about n.
-vec3 matc_reflect(vec3 n, vec3 e)
-{
-    MATC_PRECISE float ne = matc_dot(n, e);
-    MATC_PRECISE vec3 r = 2.0 * ne * n - e;
-    return r;
-}
-
-// The view direction e refracted into the surface (eta = 1 / refraction index);
-// mirrored instead on total internal reflection.
-vec3 matc_refract(vec3 n, vec3 e, float eta)
-{
-    MATC_PRECISE float cosi = matc_dot(n, e);
-    MATC_PRECISE float k = 1.0 - eta * eta * (1.0 - cosi * cosi);
-    MATC_PRECISE float root = sqrt(matc_relu(k));
-    MATC_PRECISE vec3 t = -eta * e + (eta * cosi - root) * n;
-    MATC_PRECISE vec3 r = 2.0 * cosi * n - e;
-    return k < 0.0 ? r : t;
-}
-
-// Volume: "wrap" lighting per channel, max(0, (n.L + c) / (1 + c)) per light.
-vec3 matc_volume(vec3 p, vec3 n, vec3 wrap)
-{
-    MATC_PRECISE vec3 total = vec3(0.0);
-    for (int i = 0; i < matc_light_count && i < 8; i++) {
-        vec3 L;
-        float att;
-        matc_light_at(i, p, L, att);
-        MATC_PRECISE float c = matc_dot(n, L);
-        MATC_PRECISE vec3 w = matc_relu3((vec3(c) + wrap) / (1.0 + wrap));
-        total = total + matc_light_color[i] * w * att;
-    }
-    return total;
-}
-
-// Noise tables: matc/semantics/noise.py (Perlin's improved-noise permutation and gradients).
-const int matc_perm[256] = int[256](
-    151, 160, 137, 91, 90, 15, 131, 13, 201, 95, 96, 53, 194, 233, 7, 225,
-    140, 36, 103, 30, 69, 142, 8, 99, 37, 240, 21, 10, 23, 190, 6, 148,
-    247, 120, 234, 75, 0, 26, 197, 62, 94, 252, 219, 203, 117, 35, 11, 32,
-    57, 177, 33, 88, 237, 149, 56, 87, 174, 20, 125, 136, 171, 168, 68, 175,
-    74, 165, 71, 134, 139, 48, 27, 166, 77, 146, 158, 231, 83, 111, 229, 122,
-    60, 211, 133, 230, 220, 105, 92, 41, 55, 46, 245, 40, 244, 102, 143, 54,
-    65, 25, 63, 161, 1, 216, 80, 73, 209, 76, 132, 187, 208, 89, 18, 169,
-    200, 196, 135, 130, 116, 188, 159, 86, 164, 100, 109, 198, 173, 186, 3, 64,
-    52, 217, 226, 250, 124, 123, 5, 202, 38, 147, 118, 126, 255, 82, 85, 212,
-    207, 206, 59, 227, 47, 16, 58, 17, 182, 189, 28, 42, 223, 183, 170, 213,
-    119, 248, 152, 2, 44, 154, 163, 70, 221, 153, 101, 155, 167, 43, 172, 9,
-    129, 22, 39, 253, 19, 98, 108, 110, 79, 113, 224, 232, 178, 185, 112, 104,
-    218, 246, 97, 228, 251, 34, 242, 193, 238, 210, 144, 12, 191, 179, 162, 241,
-    81, 51, 145, 235, 249, 14, 239, 107, 49, 192, 214, 31, 181, 199, 106, 157,
-    184, 84, 204, 176, 115, 121, 50, 45, 127, 4, 150, 254, 138, 236, 205, 93,
-    222, 114, 67, 29, 24, 72, 243, 141, 128, 195, 78, 66, 215, 61, 156, 180);
-const int matc_grad[48] = int[48](
-    1, 1, 0, -1, 1, 0, 1, -1, 0, -1, -1, 0, 1, 0, 1, -1,
-    0, 1, 1, 0, -1, -1, 0, -1, 0, 1, 1, 0, -1, 1, 0, 1,
-    -1, 0, -1, -1, 1, 1, 0, 0, -1, 1, -1, 1, 0, 0, -1, -1);
-
 // fmod(x, 256), in (-256, 256), exactly, as noise.wrap: for a power of
 // two it is x - 256 * trunc(x / 256), every step exact (GLSL's mod() is not
 // fmod: it rounds, and its result has the sign of y).
 float matc_wrap(float x)
 {
-    MATC_PRECISE float r = x - 256.0 * trunc(x / 256.0);
+    MATC_PRECISE float r = x - matc_period * trunc(x / matc_period);
     return r;
 }
 
@@ -356,69 +195,770 @@ float matc_perlin(vec3 p)
     return clamp(n, -1.0, 1.0);
 }
 
-// Noise fragment type 0: NaN where a coordinate is not finite (no lattice cell).
-vec3 matc_noise0(vec3 p)
+// Cell noise in [0, 1], as noise.point: the value of the nearest jittered
+// feature point of the 27 cells around p's (ties: the first, z then y then x).
+float matc_point(vec3 p)
 {
-    if (any(isnan(p)) || any(isinf(p)))
-        return vec3(uintBitsToFloat(0x7fc00000u));
-    float n = matc_perlin(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
-    MATC_PRECISE float r = n * 0.5 + 0.5;
-    return vec3(r);
+    vec3 fl = floor(p);
+    ivec3 c = ivec3(fl) & 255;
+    MATC_PRECISE vec3 f = p - fl;
+    float best = uintBitsToFloat(0x7f800000u);
+    float value = 0.0;
+    for (int dk = -1; dk <= 1; dk++)
+        for (int dj = -1; dj <= 1; dj++)
+            for (int di = -1; di <= 1; di++) {
+                int h = matc_hash3(c.x + di, c.y + dj, c.z + dk);
+                MATC_PRECISE vec3 d = (vec3(float(di), float(dj), float(dk))
+                    + vec3(float(matc_perm[(h + matc_point_salt[0]) & 255]), float(matc_perm[(h + matc_point_salt[1]) & 255]),
+                           float(matc_perm[(h + matc_point_salt[2]) & 255])) * matc_point_jitter_scale) - f;
+                MATC_PRECISE float dd = d.x * d.x + d.y * d.y + d.z * d.z;
+                if (dd < best) {
+                    best = dd;
+                    value = float(matc_perm[(h + matc_point_salt[3]) & 255]) * matc_point_value_scale;
+                }
+            }
+    return clamp(value, 0.0, 1.0);
 }
 
-// Noise fragment type 1: NaN where a coordinate is not finite (no lattice cell).
-vec3 matc_noise1(vec3 p)
+// xp.noise: the lattice walks at p, wrapped onto their period; NaN where a
+// coordinate is not finite (there is no lattice cell).
+float matc_noise_perlin(vec3 p)
 {
     if (any(isnan(p)) || any(isinf(p)))
-        return vec3(uintBitsToFloat(0x7fc00000u));
-    float n = matc_perlin(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
-    MATC_PRECISE float r = n;
-    return vec3(r);
+        return uintBitsToFloat(0x7fc00000u);
+    return matc_perlin(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
+}
+
+float matc_noise_point(vec3 p)
+{
+    if (any(isnan(p)) || any(isinf(p)))
+        return uintBitsToFloat(0x7fc00000u);
+    return matc_point(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
 }
 
 vec3 matc_every_fragment_color_front(MatcSurface s)
 {
-    MATC_PRECISE vec3 t0 = matc_volume(s.position, s.normal, vec3(0.2, 0.4, 0.0));   // haze
-    MATC_PRECISE vec3 t1 = (1.0 - 0.2) * matc_environment(matc_reflect(s.normal, s.eye)) + 0.2 * matc_irradiance(s.normal, 0.2);
-    MATC_PRECISE vec3 t2 = matc_environment(matc_refract(s.normal, s.eye, 0.7518797));
-    MATC_PRECISE vec3 t3 = (t1 + t2);
-    MATC_PRECISE vec3 t4 = (1.0 - 0.1) * matc_environment(matc_refract(s.normal, s.eye, 1.25)) + 0.1 * matc_irradiance(-s.normal, 0.1);
-    MATC_PRECISE vec3 t5 = (t3 + t4);   // env
-    MATC_PRECISE vec3 t6 = (t0 + t5);
-    return t6;
+    MATC_PRECISE float s1 = 0.0;
+    MATC_PRECISE float s2 = 0.0;
+    MATC_PRECISE float s3 = 0.0;
+    for (int light4 = 0; light4 < matc_light_count && light4 < 8; light4++) {
+        bool b5 = matc_light_vector[light4].w == 0.0;
+        MATC_PRECISE float s6 = matc_light_vector[light4].x - s.position.x;
+        MATC_PRECISE float s7 = matc_light_vector[light4].y - s.position.y;
+        MATC_PRECISE float s8 = matc_light_vector[light4].z - s.position.z;
+        MATC_PRECISE float s9 = s6 * s6;
+        MATC_PRECISE float s10 = s7 * s7;
+        MATC_PRECISE float s11 = s9 + s10;
+        MATC_PRECISE float s12 = s8 * s8;
+        MATC_PRECISE float s13 = s11 + s12;
+        MATC_PRECISE float s14 = sqrt(s13);
+        MATC_PRECISE float s15 = matc_divide(1.0, s14);
+        bool b16 = s13 > 0.0;
+        MATC_PRECISE float s17 = s6 * s15;
+        MATC_PRECISE float s18 = b16 ? s17 : 0.0;
+        MATC_PRECISE float s19 = s7 * s15;
+        MATC_PRECISE float s20 = b16 ? s19 : 0.0;
+        MATC_PRECISE float s21 = s8 * s15;
+        MATC_PRECISE float s22 = b16 ? s21 : 0.0;
+        MATC_PRECISE float s23 = matc_divide(1.0, s13);
+        MATC_PRECISE float s24 = b16 ? s23 : 0.0;
+        MATC_PRECISE float s25 = b5 ? matc_light_vector[light4].x : s18;
+        MATC_PRECISE float s26 = b5 ? matc_light_vector[light4].y : s20;
+        MATC_PRECISE float s27 = b5 ? matc_light_vector[light4].z : s22;
+        MATC_PRECISE float s28 = b5 ? 1.0 : s24;
+        MATC_PRECISE float s29 = s.normal.x * s25;
+        MATC_PRECISE float s30 = s.normal.y * s26;
+        MATC_PRECISE float s31 = s29 + s30;
+        MATC_PRECISE float s32 = s.normal.z * s27;
+        MATC_PRECISE float s33 = s31 + s32;
+        MATC_PRECISE float s34 = s33 + 0.2;
+        MATC_PRECISE float s35 = matc_divide(s34, 1.2);
+        MATC_PRECISE float s36 = matc_relu(s35);
+        MATC_PRECISE float s37 = matc_light_color[light4].x * s36;
+        MATC_PRECISE float s38 = s37 * s28;
+        MATC_PRECISE float s39 = s33 + 0.4;
+        MATC_PRECISE float s40 = matc_divide(s39, 1.4);
+        MATC_PRECISE float s41 = matc_relu(s40);
+        MATC_PRECISE float s42 = matc_light_color[light4].y * s41;
+        MATC_PRECISE float s43 = s42 * s28;
+        MATC_PRECISE float s44 = s33 + 0.0;
+        MATC_PRECISE float s45 = matc_divide(s44, 1.0);
+        MATC_PRECISE float s46 = matc_relu(s45);
+        MATC_PRECISE float s47 = matc_light_color[light4].z * s46;
+        MATC_PRECISE float s48 = s47 * s28;
+        s1 = s1 + s38;
+        s2 = s2 + s43;
+        s3 = s3 + s48;
+    }
+    MATC_PRECISE vec3 t49 = vec3(s1, s2, s3);   // haze
+    MATC_PRECISE float s50 = s.normal.x * s.eye.x;
+    MATC_PRECISE float s51 = s.normal.y * s.eye.y;
+    MATC_PRECISE float s52 = s50 + s51;
+    MATC_PRECISE float s53 = s.normal.z * s.eye.z;
+    MATC_PRECISE float s54 = s52 + s53;
+    MATC_PRECISE float s55 = 2.0 * s54;
+    MATC_PRECISE float s56 = s55 * s.normal.x;
+    MATC_PRECISE float s57 = s56 - s.eye.x;
+    MATC_PRECISE float s58 = s55 * s.normal.y;
+    MATC_PRECISE float s59 = s58 - s.eye.y;
+    MATC_PRECISE float s60 = s55 * s.normal.z;
+    MATC_PRECISE float s61 = s60 - s.eye.z;
+    MATC_PRECISE vec3 v62;
+    if (matc_env_kind == 0) {
+        v62 = matc_env_color;
+    }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s63 = 1.0 + s61;
+        MATC_PRECISE float s64 = s63 * 0.5;
+        MATC_PRECISE float s65 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s66 = s65 * s64;
+        MATC_PRECISE float s67 = matc_env_ground.x + s66;
+        MATC_PRECISE float s68 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s69 = s68 * s64;
+        MATC_PRECISE float s70 = matc_env_ground.y + s69;
+        MATC_PRECISE float s71 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s72 = s71 * s64;
+        MATC_PRECISE float s73 = matc_env_ground.z + s72;
+        v62 = vec3(s67, s70, s73);
+    }
+    else {
+        MATC_PRECISE float s74 = matc_maximum(s61, -1.0);
+        MATC_PRECISE float s75 = matc_minimum(s74, 1.0);
+        MATC_PRECISE float s76 = matc_atan2(s59, s57);
+        MATC_PRECISE float s77 = s76 * 0.15915494;
+        MATC_PRECISE float s78 = 0.5 + s77;
+        MATC_PRECISE float s79 = matc_asin(s75);
+        MATC_PRECISE float s80 = s79 * 0.31830987;
+        MATC_PRECISE float s81 = 0.5 + s80;
+        bool b82 = !(isnan(s78) || isinf(s78));
+        bool b83 = !(isnan(s81) || isinf(s81));
+        bool b84 = b82 && b83;
+        MATC_PRECISE float s85 = b84 ? s78 : 0.0;
+        MATC_PRECISE float s86 = b84 ? s81 : 0.0;
+        MATC_PRECISE float s87 = floor(s85);
+        MATC_PRECISE float s88 = s85 - s87;
+        bool b89 = s88 >= 1.0;
+        MATC_PRECISE float s90 = b89 ? 0.0 : s88;
+        MATC_PRECISE float s91 = matc_maximum(s86, 0.0);
+        MATC_PRECISE float s92 = matc_minimum(s91, 1.0);
+        MATC_PRECISE float s93 = float(textureSize(matc_env_image, 0).x);
+        MATC_PRECISE float s94 = s90 * s93;
+        MATC_PRECISE float s95 = s94 - 0.5;
+        MATC_PRECISE float s96 = float(textureSize(matc_env_image, 0).y);
+        MATC_PRECISE float s97 = s92 * s96;
+        MATC_PRECISE float s98 = s97 - 0.5;
+        MATC_PRECISE float s99 = floor(s95);
+        MATC_PRECISE float s100 = floor(s98);
+        MATC_PRECISE float s101 = s95 - s99;
+        MATC_PRECISE float s102 = s98 - s100;
+        int i103 = int(s99);
+        int i104 = i103 + textureSize(matc_env_image, 0).x;
+        int i105 = i104 % textureSize(matc_env_image, 0).x;
+        int i106 = i105 + 1;
+        int i107 = i106 % textureSize(matc_env_image, 0).x;
+        int i108 = int(s100);
+        int i109 = textureSize(matc_env_image, 0).y - 1;
+        int i110 = clamp(i108, 0, i109);
+        int i111 = i108 + 1;
+        int i112 = clamp(i111, 0, i109);
+        int i113 = i109 - i110;
+        int i114 = i109 - i112;
+        MATC_PRECISE vec4 f115 = texelFetch(matc_env_image, ivec2(i105, i113), 0);
+        MATC_PRECISE float s116 = 1.0 - s101;
+        MATC_PRECISE float s117 = f115.x * s116;
+        MATC_PRECISE vec4 f118 = texelFetch(matc_env_image, ivec2(i107, i113), 0);
+        MATC_PRECISE float s119 = f118.x * s101;
+        MATC_PRECISE float s120 = s117 + s119;
+        MATC_PRECISE vec4 f121 = texelFetch(matc_env_image, ivec2(i105, i114), 0);
+        MATC_PRECISE float s122 = f121.x * s116;
+        MATC_PRECISE vec4 f123 = texelFetch(matc_env_image, ivec2(i107, i114), 0);
+        MATC_PRECISE float s124 = f123.x * s101;
+        MATC_PRECISE float s125 = s122 + s124;
+        MATC_PRECISE float s126 = 1.0 - s102;
+        MATC_PRECISE float s127 = s120 * s126;
+        MATC_PRECISE float s128 = s125 * s102;
+        MATC_PRECISE float s129 = s127 + s128;
+        MATC_PRECISE float s130 = f115.y * s116;
+        MATC_PRECISE float s131 = f118.y * s101;
+        MATC_PRECISE float s132 = s130 + s131;
+        MATC_PRECISE float s133 = f121.y * s116;
+        MATC_PRECISE float s134 = f123.y * s101;
+        MATC_PRECISE float s135 = s133 + s134;
+        MATC_PRECISE float s136 = s132 * s126;
+        MATC_PRECISE float s137 = s135 * s102;
+        MATC_PRECISE float s138 = s136 + s137;
+        MATC_PRECISE float s139 = f115.z * s116;
+        MATC_PRECISE float s140 = f118.z * s101;
+        MATC_PRECISE float s141 = s139 + s140;
+        MATC_PRECISE float s142 = f121.z * s116;
+        MATC_PRECISE float s143 = f123.z * s101;
+        MATC_PRECISE float s144 = s142 + s143;
+        MATC_PRECISE float s145 = s141 * s126;
+        MATC_PRECISE float s146 = s144 * s102;
+        MATC_PRECISE float s147 = s145 + s146;
+        MATC_PRECISE float s148 = b84 ? s129 : uintBitsToFloat(0x7fc00000u);
+        MATC_PRECISE float s149 = b84 ? s138 : uintBitsToFloat(0x7fc00000u);
+        MATC_PRECISE float s150 = b84 ? s147 : uintBitsToFloat(0x7fc00000u);
+        v62 = vec3(s148, s149, s150);
+    }
+    MATC_PRECISE vec3 v151;
+    if (matc_env_kind == 0) {
+        v151 = matc_env_color;
+    }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s152 = s.normal.z * 0.9;
+        MATC_PRECISE float s153 = s152 * 0.6666667;
+        MATC_PRECISE float s154 = 1.0 + s153;
+        MATC_PRECISE float s155 = s154 * 0.5;
+        MATC_PRECISE float s156 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s157 = s156 * s155;
+        MATC_PRECISE float s158 = matc_env_ground.x + s157;
+        MATC_PRECISE float s159 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s160 = s159 * s155;
+        MATC_PRECISE float s161 = matc_env_ground.y + s160;
+        MATC_PRECISE float s162 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s163 = s162 * s155;
+        MATC_PRECISE float s164 = matc_env_ground.z + s163;
+        v151 = vec3(s158, s161, s164);
+    }
+    else {
+        v151 = matc_env_irradiance;
+    }
+    MATC_PRECISE float s165 = 0.8 * v62.x;
+    MATC_PRECISE float s166 = 0.2 * v151.x;
+    MATC_PRECISE float s167 = s165 + s166;
+    MATC_PRECISE float s168 = 0.8 * v62.y;
+    MATC_PRECISE float s169 = 0.2 * v151.y;
+    MATC_PRECISE float s170 = s168 + s169;
+    MATC_PRECISE float s171 = 0.8 * v62.z;
+    MATC_PRECISE float s172 = 0.2 * v151.z;
+    MATC_PRECISE float s173 = s171 + s172;
+    MATC_PRECISE vec3 t174 = vec3(s167, s170, s173);
+    MATC_PRECISE float s175 = s54 * s54;
+    MATC_PRECISE float s176 = 1.0 - s175;
+    MATC_PRECISE float s177 = 0.56532305 * s176;
+    MATC_PRECISE float s178 = 1.0 - s177;
+    MATC_PRECISE float s179 = matc_relu(s178);
+    MATC_PRECISE float s180 = sqrt(s179);
+    MATC_PRECISE float s181 = -0.7518797 * s.eye.x;
+    MATC_PRECISE float s182 = 0.7518797 * s54;
+    MATC_PRECISE float s183 = s182 - s180;
+    MATC_PRECISE float s184 = s183 * s.normal.x;
+    MATC_PRECISE float s185 = s181 + s184;
+    MATC_PRECISE float s186 = -0.7518797 * s.eye.y;
+    MATC_PRECISE float s187 = s183 * s.normal.y;
+    MATC_PRECISE float s188 = s186 + s187;
+    MATC_PRECISE float s189 = -0.7518797 * s.eye.z;
+    MATC_PRECISE float s190 = s183 * s.normal.z;
+    MATC_PRECISE float s191 = s189 + s190;
+    bool b192 = s178 < 0.0;
+    MATC_PRECISE float s193 = b192 ? s57 : s185;
+    MATC_PRECISE float s194 = b192 ? s59 : s188;
+    MATC_PRECISE float s195 = b192 ? s61 : s191;
+    MATC_PRECISE vec3 v196;
+    if (matc_env_kind == 0) {
+        v196 = matc_env_color;
+    }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s197 = 1.0 + s195;
+        MATC_PRECISE float s198 = s197 * 0.5;
+        MATC_PRECISE float s199 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s200 = s199 * s198;
+        MATC_PRECISE float s201 = matc_env_ground.x + s200;
+        MATC_PRECISE float s202 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s203 = s202 * s198;
+        MATC_PRECISE float s204 = matc_env_ground.y + s203;
+        MATC_PRECISE float s205 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s206 = s205 * s198;
+        MATC_PRECISE float s207 = matc_env_ground.z + s206;
+        v196 = vec3(s201, s204, s207);
+    }
+    else {
+        MATC_PRECISE float s208 = matc_maximum(s195, -1.0);
+        MATC_PRECISE float s209 = matc_minimum(s208, 1.0);
+        MATC_PRECISE float s210 = matc_atan2(s194, s193);
+        MATC_PRECISE float s211 = s210 * 0.15915494;
+        MATC_PRECISE float s212 = 0.5 + s211;
+        MATC_PRECISE float s213 = matc_asin(s209);
+        MATC_PRECISE float s214 = s213 * 0.31830987;
+        MATC_PRECISE float s215 = 0.5 + s214;
+        bool b216 = !(isnan(s212) || isinf(s212));
+        bool b217 = !(isnan(s215) || isinf(s215));
+        bool b218 = b216 && b217;
+        MATC_PRECISE float s219 = b218 ? s212 : 0.0;
+        MATC_PRECISE float s220 = b218 ? s215 : 0.0;
+        MATC_PRECISE float s221 = floor(s219);
+        MATC_PRECISE float s222 = s219 - s221;
+        bool b223 = s222 >= 1.0;
+        MATC_PRECISE float s224 = b223 ? 0.0 : s222;
+        MATC_PRECISE float s225 = matc_maximum(s220, 0.0);
+        MATC_PRECISE float s226 = matc_minimum(s225, 1.0);
+        MATC_PRECISE float s227 = float(textureSize(matc_env_image, 0).x);
+        MATC_PRECISE float s228 = s224 * s227;
+        MATC_PRECISE float s229 = s228 - 0.5;
+        MATC_PRECISE float s230 = float(textureSize(matc_env_image, 0).y);
+        MATC_PRECISE float s231 = s226 * s230;
+        MATC_PRECISE float s232 = s231 - 0.5;
+        MATC_PRECISE float s233 = floor(s229);
+        MATC_PRECISE float s234 = floor(s232);
+        MATC_PRECISE float s235 = s229 - s233;
+        MATC_PRECISE float s236 = s232 - s234;
+        int i237 = int(s233);
+        int i238 = i237 + textureSize(matc_env_image, 0).x;
+        int i239 = i238 % textureSize(matc_env_image, 0).x;
+        int i240 = i239 + 1;
+        int i241 = i240 % textureSize(matc_env_image, 0).x;
+        int i242 = int(s234);
+        int i243 = textureSize(matc_env_image, 0).y - 1;
+        int i244 = clamp(i242, 0, i243);
+        int i245 = i242 + 1;
+        int i246 = clamp(i245, 0, i243);
+        int i247 = i243 - i244;
+        int i248 = i243 - i246;
+        MATC_PRECISE vec4 f249 = texelFetch(matc_env_image, ivec2(i239, i247), 0);
+        MATC_PRECISE float s250 = 1.0 - s235;
+        MATC_PRECISE float s251 = f249.x * s250;
+        MATC_PRECISE vec4 f252 = texelFetch(matc_env_image, ivec2(i241, i247), 0);
+        MATC_PRECISE float s253 = f252.x * s235;
+        MATC_PRECISE float s254 = s251 + s253;
+        MATC_PRECISE vec4 f255 = texelFetch(matc_env_image, ivec2(i239, i248), 0);
+        MATC_PRECISE float s256 = f255.x * s250;
+        MATC_PRECISE vec4 f257 = texelFetch(matc_env_image, ivec2(i241, i248), 0);
+        MATC_PRECISE float s258 = f257.x * s235;
+        MATC_PRECISE float s259 = s256 + s258;
+        MATC_PRECISE float s260 = 1.0 - s236;
+        MATC_PRECISE float s261 = s254 * s260;
+        MATC_PRECISE float s262 = s259 * s236;
+        MATC_PRECISE float s263 = s261 + s262;
+        MATC_PRECISE float s264 = f249.y * s250;
+        MATC_PRECISE float s265 = f252.y * s235;
+        MATC_PRECISE float s266 = s264 + s265;
+        MATC_PRECISE float s267 = f255.y * s250;
+        MATC_PRECISE float s268 = f257.y * s235;
+        MATC_PRECISE float s269 = s267 + s268;
+        MATC_PRECISE float s270 = s266 * s260;
+        MATC_PRECISE float s271 = s269 * s236;
+        MATC_PRECISE float s272 = s270 + s271;
+        MATC_PRECISE float s273 = f249.z * s250;
+        MATC_PRECISE float s274 = f252.z * s235;
+        MATC_PRECISE float s275 = s273 + s274;
+        MATC_PRECISE float s276 = f255.z * s250;
+        MATC_PRECISE float s277 = f257.z * s235;
+        MATC_PRECISE float s278 = s276 + s277;
+        MATC_PRECISE float s279 = s275 * s260;
+        MATC_PRECISE float s280 = s278 * s236;
+        MATC_PRECISE float s281 = s279 + s280;
+        MATC_PRECISE float s282 = b218 ? s263 : uintBitsToFloat(0x7fc00000u);
+        MATC_PRECISE float s283 = b218 ? s272 : uintBitsToFloat(0x7fc00000u);
+        MATC_PRECISE float s284 = b218 ? s281 : uintBitsToFloat(0x7fc00000u);
+        v196 = vec3(s282, s283, s284);
+    }
+    MATC_PRECISE float s285 = -s.normal.x;
+    MATC_PRECISE float s286 = -s.normal.y;
+    MATC_PRECISE float s287 = -s.normal.z;
+    MATC_PRECISE float s288 = t174.x + v196.x;
+    MATC_PRECISE float s289 = t174.y + v196.y;
+    MATC_PRECISE float s290 = t174.z + v196.z;
+    MATC_PRECISE vec3 t291 = vec3(s288, s289, s290);
+    MATC_PRECISE float s292 = 1.5625 * s176;
+    MATC_PRECISE float s293 = 1.0 - s292;
+    MATC_PRECISE float s294 = matc_relu(s293);
+    MATC_PRECISE float s295 = sqrt(s294);
+    MATC_PRECISE float s296 = -1.25 * s.eye.x;
+    MATC_PRECISE float s297 = 1.25 * s54;
+    MATC_PRECISE float s298 = s297 - s295;
+    MATC_PRECISE float s299 = s298 * s.normal.x;
+    MATC_PRECISE float s300 = s296 + s299;
+    MATC_PRECISE float s301 = -1.25 * s.eye.y;
+    MATC_PRECISE float s302 = s298 * s.normal.y;
+    MATC_PRECISE float s303 = s301 + s302;
+    MATC_PRECISE float s304 = -1.25 * s.eye.z;
+    MATC_PRECISE float s305 = s298 * s.normal.z;
+    MATC_PRECISE float s306 = s304 + s305;
+    bool b307 = s293 < 0.0;
+    MATC_PRECISE float s308 = b307 ? s57 : s300;
+    MATC_PRECISE float s309 = b307 ? s59 : s303;
+    MATC_PRECISE float s310 = b307 ? s61 : s306;
+    MATC_PRECISE vec3 v311;
+    if (matc_env_kind == 0) {
+        v311 = matc_env_color;
+    }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s312 = 1.0 + s310;
+        MATC_PRECISE float s313 = s312 * 0.5;
+        MATC_PRECISE float s314 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s315 = s314 * s313;
+        MATC_PRECISE float s316 = matc_env_ground.x + s315;
+        MATC_PRECISE float s317 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s318 = s317 * s313;
+        MATC_PRECISE float s319 = matc_env_ground.y + s318;
+        MATC_PRECISE float s320 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s321 = s320 * s313;
+        MATC_PRECISE float s322 = matc_env_ground.z + s321;
+        v311 = vec3(s316, s319, s322);
+    }
+    else {
+        MATC_PRECISE float s323 = matc_maximum(s310, -1.0);
+        MATC_PRECISE float s324 = matc_minimum(s323, 1.0);
+        MATC_PRECISE float s325 = matc_atan2(s309, s308);
+        MATC_PRECISE float s326 = s325 * 0.15915494;
+        MATC_PRECISE float s327 = 0.5 + s326;
+        MATC_PRECISE float s328 = matc_asin(s324);
+        MATC_PRECISE float s329 = s328 * 0.31830987;
+        MATC_PRECISE float s330 = 0.5 + s329;
+        bool b331 = !(isnan(s327) || isinf(s327));
+        bool b332 = !(isnan(s330) || isinf(s330));
+        bool b333 = b331 && b332;
+        MATC_PRECISE float s334 = b333 ? s327 : 0.0;
+        MATC_PRECISE float s335 = b333 ? s330 : 0.0;
+        MATC_PRECISE float s336 = floor(s334);
+        MATC_PRECISE float s337 = s334 - s336;
+        bool b338 = s337 >= 1.0;
+        MATC_PRECISE float s339 = b338 ? 0.0 : s337;
+        MATC_PRECISE float s340 = matc_maximum(s335, 0.0);
+        MATC_PRECISE float s341 = matc_minimum(s340, 1.0);
+        MATC_PRECISE float s342 = float(textureSize(matc_env_image, 0).x);
+        MATC_PRECISE float s343 = s339 * s342;
+        MATC_PRECISE float s344 = s343 - 0.5;
+        MATC_PRECISE float s345 = float(textureSize(matc_env_image, 0).y);
+        MATC_PRECISE float s346 = s341 * s345;
+        MATC_PRECISE float s347 = s346 - 0.5;
+        MATC_PRECISE float s348 = floor(s344);
+        MATC_PRECISE float s349 = floor(s347);
+        MATC_PRECISE float s350 = s344 - s348;
+        MATC_PRECISE float s351 = s347 - s349;
+        int i352 = int(s348);
+        int i353 = i352 + textureSize(matc_env_image, 0).x;
+        int i354 = i353 % textureSize(matc_env_image, 0).x;
+        int i355 = i354 + 1;
+        int i356 = i355 % textureSize(matc_env_image, 0).x;
+        int i357 = int(s349);
+        int i358 = textureSize(matc_env_image, 0).y - 1;
+        int i359 = clamp(i357, 0, i358);
+        int i360 = i357 + 1;
+        int i361 = clamp(i360, 0, i358);
+        int i362 = i358 - i359;
+        int i363 = i358 - i361;
+        MATC_PRECISE vec4 f364 = texelFetch(matc_env_image, ivec2(i354, i362), 0);
+        MATC_PRECISE float s365 = 1.0 - s350;
+        MATC_PRECISE float s366 = f364.x * s365;
+        MATC_PRECISE vec4 f367 = texelFetch(matc_env_image, ivec2(i356, i362), 0);
+        MATC_PRECISE float s368 = f367.x * s350;
+        MATC_PRECISE float s369 = s366 + s368;
+        MATC_PRECISE vec4 f370 = texelFetch(matc_env_image, ivec2(i354, i363), 0);
+        MATC_PRECISE float s371 = f370.x * s365;
+        MATC_PRECISE vec4 f372 = texelFetch(matc_env_image, ivec2(i356, i363), 0);
+        MATC_PRECISE float s373 = f372.x * s350;
+        MATC_PRECISE float s374 = s371 + s373;
+        MATC_PRECISE float s375 = 1.0 - s351;
+        MATC_PRECISE float s376 = s369 * s375;
+        MATC_PRECISE float s377 = s374 * s351;
+        MATC_PRECISE float s378 = s376 + s377;
+        MATC_PRECISE float s379 = f364.y * s365;
+        MATC_PRECISE float s380 = f367.y * s350;
+        MATC_PRECISE float s381 = s379 + s380;
+        MATC_PRECISE float s382 = f370.y * s365;
+        MATC_PRECISE float s383 = f372.y * s350;
+        MATC_PRECISE float s384 = s382 + s383;
+        MATC_PRECISE float s385 = s381 * s375;
+        MATC_PRECISE float s386 = s384 * s351;
+        MATC_PRECISE float s387 = s385 + s386;
+        MATC_PRECISE float s388 = f364.z * s365;
+        MATC_PRECISE float s389 = f367.z * s350;
+        MATC_PRECISE float s390 = s388 + s389;
+        MATC_PRECISE float s391 = f370.z * s365;
+        MATC_PRECISE float s392 = f372.z * s350;
+        MATC_PRECISE float s393 = s391 + s392;
+        MATC_PRECISE float s394 = s390 * s375;
+        MATC_PRECISE float s395 = s393 * s351;
+        MATC_PRECISE float s396 = s394 + s395;
+        MATC_PRECISE float s397 = b333 ? s378 : uintBitsToFloat(0x7fc00000u);
+        MATC_PRECISE float s398 = b333 ? s387 : uintBitsToFloat(0x7fc00000u);
+        MATC_PRECISE float s399 = b333 ? s396 : uintBitsToFloat(0x7fc00000u);
+        v311 = vec3(s397, s398, s399);
+    }
+    MATC_PRECISE vec3 v400;
+    if (matc_env_kind == 0) {
+        v400 = matc_env_color;
+    }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s401 = s287 * 0.95;
+        MATC_PRECISE float s402 = s401 * 0.6666667;
+        MATC_PRECISE float s403 = 1.0 + s402;
+        MATC_PRECISE float s404 = s403 * 0.5;
+        MATC_PRECISE float s405 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s406 = s405 * s404;
+        MATC_PRECISE float s407 = matc_env_ground.x + s406;
+        MATC_PRECISE float s408 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s409 = s408 * s404;
+        MATC_PRECISE float s410 = matc_env_ground.y + s409;
+        MATC_PRECISE float s411 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s412 = s411 * s404;
+        MATC_PRECISE float s413 = matc_env_ground.z + s412;
+        v400 = vec3(s407, s410, s413);
+    }
+    else {
+        v400 = matc_env_irradiance;
+    }
+    MATC_PRECISE float s414 = 0.9 * v311.x;
+    MATC_PRECISE float s415 = 0.1 * v400.x;
+    MATC_PRECISE float s416 = s414 + s415;
+    MATC_PRECISE float s417 = 0.9 * v311.y;
+    MATC_PRECISE float s418 = 0.1 * v400.y;
+    MATC_PRECISE float s419 = s417 + s418;
+    MATC_PRECISE float s420 = 0.9 * v311.z;
+    MATC_PRECISE float s421 = 0.1 * v400.z;
+    MATC_PRECISE float s422 = s420 + s421;
+    MATC_PRECISE vec3 t423 = vec3(s416, s419, s422);
+    MATC_PRECISE float s424 = t291.x + t423.x;
+    MATC_PRECISE float s425 = t291.y + t423.y;
+    MATC_PRECISE float s426 = t291.z + t423.z;
+    MATC_PRECISE vec3 t427 = vec3(s424, s425, s426);   // env
+    MATC_PRECISE float s428 = t49.x + t427.x;
+    MATC_PRECISE float s429 = t49.y + t427.y;
+    MATC_PRECISE float s430 = t49.z + t427.z;
+    MATC_PRECISE vec3 t431 = vec3(s428, s429, s430);
+    return t431;
 }
 
 vec3 matc_every_fragment_color_back(MatcSurface s)
 {
-    MATC_PRECISE vec3 t0 = vec3(0.0) + matc_direct(s.position, -s.normal, 0.0);
-    MATC_PRECISE vec3 t1 = vec3(0.0) + matc_irradiance(-s.normal, 0.0);
-    MATC_PRECISE vec3 t2 = (t0 + t1);
-    MATC_PRECISE vec3 t3 = vec3(0.0) + matc_direct(s.position, -s.normal, 1.0) + matc_irradiance(-s.normal, 1.0);
-    MATC_PRECISE vec3 t4 = (t2 + t3);   // backs
-    MATC_PRECISE vec3 t5 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
-    MATC_PRECISE vec3 t6 = (t5 * vec3(2.0));
-    MATC_PRECISE vec3 t7 = matc_sample(matc_bitmap_4, t6.x, t6.y, false, ivec3(0, 1, 2));   // tex
-    MATC_PRECISE vec3 t8 = matc_minimum(t7, vec3(0.5));
-    MATC_PRECISE vec3 t9 = (t4 * t8);
-    return t9;
+    MATC_PRECISE float s1 = -s.normal.x;
+    MATC_PRECISE float s2 = -s.normal.y;
+    MATC_PRECISE float s3 = -s.normal.z;
+    MATC_PRECISE float s4 = 0.0;
+    MATC_PRECISE float s5 = 0.0;
+    MATC_PRECISE float s6 = 0.0;
+    for (int light7 = 0; light7 < matc_light_count && light7 < 8; light7++) {
+        bool b8 = matc_light_vector[light7].w == 0.0;
+        MATC_PRECISE float s9 = matc_light_vector[light7].x - s.position.x;
+        MATC_PRECISE float s10 = matc_light_vector[light7].y - s.position.y;
+        MATC_PRECISE float s11 = matc_light_vector[light7].z - s.position.z;
+        MATC_PRECISE float s12 = s9 * s9;
+        MATC_PRECISE float s13 = s10 * s10;
+        MATC_PRECISE float s14 = s12 + s13;
+        MATC_PRECISE float s15 = s11 * s11;
+        MATC_PRECISE float s16 = s14 + s15;
+        MATC_PRECISE float s17 = sqrt(s16);
+        MATC_PRECISE float s18 = matc_divide(1.0, s17);
+        bool b19 = s16 > 0.0;
+        MATC_PRECISE float s20 = s9 * s18;
+        MATC_PRECISE float s21 = b19 ? s20 : 0.0;
+        MATC_PRECISE float s22 = s10 * s18;
+        MATC_PRECISE float s23 = b19 ? s22 : 0.0;
+        MATC_PRECISE float s24 = s11 * s18;
+        MATC_PRECISE float s25 = b19 ? s24 : 0.0;
+        MATC_PRECISE float s26 = matc_divide(1.0, s16);
+        MATC_PRECISE float s27 = b19 ? s26 : 0.0;
+        MATC_PRECISE float s28 = b8 ? matc_light_vector[light7].x : s21;
+        MATC_PRECISE float s29 = b8 ? matc_light_vector[light7].y : s23;
+        MATC_PRECISE float s30 = b8 ? matc_light_vector[light7].z : s25;
+        MATC_PRECISE float s31 = b8 ? 1.0 : s27;
+        MATC_PRECISE float s32 = s1 * s28;
+        MATC_PRECISE float s33 = s2 * s29;
+        MATC_PRECISE float s34 = s32 + s33;
+        MATC_PRECISE float s35 = s3 * s30;
+        MATC_PRECISE float s36 = s34 + s35;
+        MATC_PRECISE float s37 = matc_relu(s36);
+        MATC_PRECISE float s38 = 1.0 * s37;
+        MATC_PRECISE float s39 = 1.0 + s36;
+        MATC_PRECISE float s40 = 0.0 * s39;
+        MATC_PRECISE float s41 = s40 * 0.25;
+        MATC_PRECISE float s42 = s38 + s41;
+        MATC_PRECISE float s43 = s42 * s31;
+        MATC_PRECISE float s44 = matc_light_color[light7].x * s43;
+        MATC_PRECISE float s45 = matc_light_color[light7].y * s43;
+        MATC_PRECISE float s46 = matc_light_color[light7].z * s43;
+        s4 = s4 + s44;
+        s5 = s5 + s45;
+        s6 = s6 + s46;
+    }
+    MATC_PRECISE vec3 t47 = vec3(s4, s5, s6);
+    MATC_PRECISE vec3 v48;
+    if (matc_env_kind == 0) {
+        v48 = matc_env_color;
+    }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s49 = s3 * 1.0;
+        MATC_PRECISE float s50 = s49 * 0.6666667;
+        MATC_PRECISE float s51 = 1.0 + s50;
+        MATC_PRECISE float s52 = s51 * 0.5;
+        MATC_PRECISE float s53 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s54 = s53 * s52;
+        MATC_PRECISE float s55 = matc_env_ground.x + s54;
+        MATC_PRECISE float s56 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s57 = s56 * s52;
+        MATC_PRECISE float s58 = matc_env_ground.y + s57;
+        MATC_PRECISE float s59 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s60 = s59 * s52;
+        MATC_PRECISE float s61 = matc_env_ground.z + s60;
+        v48 = vec3(s55, s58, s61);
+    }
+    else {
+        v48 = matc_env_irradiance;
+    }
+    MATC_PRECISE float s62 = 0.0 + v48.x;
+    MATC_PRECISE float s63 = 0.0 + v48.y;
+    MATC_PRECISE float s64 = 0.0 + v48.z;
+    MATC_PRECISE vec3 t65 = vec3(s62, s63, s64);
+    MATC_PRECISE float s66 = t47.x + t65.x;
+    MATC_PRECISE float s67 = t47.y + t65.y;
+    MATC_PRECISE float s68 = t47.z + t65.z;
+    MATC_PRECISE vec3 t69 = vec3(s66, s67, s68);
+    MATC_PRECISE float s70 = 0.0;
+    MATC_PRECISE float s71 = 0.0;
+    MATC_PRECISE float s72 = 0.0;
+    for (int light73 = 0; light73 < matc_light_count && light73 < 8; light73++) {
+        bool b74 = matc_light_vector[light73].w == 0.0;
+        MATC_PRECISE float s75 = matc_light_vector[light73].x - s.position.x;
+        MATC_PRECISE float s76 = matc_light_vector[light73].y - s.position.y;
+        MATC_PRECISE float s77 = matc_light_vector[light73].z - s.position.z;
+        MATC_PRECISE float s78 = s75 * s75;
+        MATC_PRECISE float s79 = s76 * s76;
+        MATC_PRECISE float s80 = s78 + s79;
+        MATC_PRECISE float s81 = s77 * s77;
+        MATC_PRECISE float s82 = s80 + s81;
+        MATC_PRECISE float s83 = sqrt(s82);
+        MATC_PRECISE float s84 = matc_divide(1.0, s83);
+        bool b85 = s82 > 0.0;
+        MATC_PRECISE float s86 = s75 * s84;
+        MATC_PRECISE float s87 = b85 ? s86 : 0.0;
+        MATC_PRECISE float s88 = s76 * s84;
+        MATC_PRECISE float s89 = b85 ? s88 : 0.0;
+        MATC_PRECISE float s90 = s77 * s84;
+        MATC_PRECISE float s91 = b85 ? s90 : 0.0;
+        MATC_PRECISE float s92 = matc_divide(1.0, s82);
+        MATC_PRECISE float s93 = b85 ? s92 : 0.0;
+        MATC_PRECISE float s94 = b74 ? matc_light_vector[light73].x : s87;
+        MATC_PRECISE float s95 = b74 ? matc_light_vector[light73].y : s89;
+        MATC_PRECISE float s96 = b74 ? matc_light_vector[light73].z : s91;
+        MATC_PRECISE float s97 = b74 ? 1.0 : s93;
+        MATC_PRECISE float s98 = s1 * s94;
+        MATC_PRECISE float s99 = s2 * s95;
+        MATC_PRECISE float s100 = s98 + s99;
+        MATC_PRECISE float s101 = s3 * s96;
+        MATC_PRECISE float s102 = s100 + s101;
+        MATC_PRECISE float s103 = matc_relu(s102);
+        MATC_PRECISE float s104 = 0.0 * s103;
+        MATC_PRECISE float s105 = 1.0 + s102;
+        MATC_PRECISE float s106 = 1.0 * s105;
+        MATC_PRECISE float s107 = s106 * 0.25;
+        MATC_PRECISE float s108 = s104 + s107;
+        MATC_PRECISE float s109 = s108 * s97;
+        MATC_PRECISE float s110 = matc_light_color[light73].x * s109;
+        MATC_PRECISE float s111 = matc_light_color[light73].y * s109;
+        MATC_PRECISE float s112 = matc_light_color[light73].z * s109;
+        s70 = s70 + s110;
+        s71 = s71 + s111;
+        s72 = s72 + s112;
+    }
+    MATC_PRECISE vec3 v113;
+    if (matc_env_kind == 0) {
+        v113 = matc_env_color;
+    }
+    else if (matc_env_kind == 1) {
+        MATC_PRECISE float s114 = s3 * 0.5;
+        MATC_PRECISE float s115 = s114 * 0.6666667;
+        MATC_PRECISE float s116 = 1.0 + s115;
+        MATC_PRECISE float s117 = s116 * 0.5;
+        MATC_PRECISE float s118 = matc_env_zenith.x - matc_env_ground.x;
+        MATC_PRECISE float s119 = s118 * s117;
+        MATC_PRECISE float s120 = matc_env_ground.x + s119;
+        MATC_PRECISE float s121 = matc_env_zenith.y - matc_env_ground.y;
+        MATC_PRECISE float s122 = s121 * s117;
+        MATC_PRECISE float s123 = matc_env_ground.y + s122;
+        MATC_PRECISE float s124 = matc_env_zenith.z - matc_env_ground.z;
+        MATC_PRECISE float s125 = s124 * s117;
+        MATC_PRECISE float s126 = matc_env_ground.z + s125;
+        v113 = vec3(s120, s123, s126);
+    }
+    else {
+        v113 = matc_env_irradiance;
+    }
+    MATC_PRECISE float s127 = s70 + v113.x;
+    MATC_PRECISE float s128 = s71 + v113.y;
+    MATC_PRECISE float s129 = s72 + v113.z;
+    MATC_PRECISE vec3 t130 = vec3(s127, s128, s129);
+    MATC_PRECISE float s131 = t69.x + t130.x;
+    MATC_PRECISE float s132 = t69.y + t130.y;
+    MATC_PRECISE float s133 = t69.z + t130.z;
+    MATC_PRECISE vec3 t134 = vec3(s131, s132, s133);   // backs
+    MATC_PRECISE vec3 t135 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
+    MATC_PRECISE float s136 = t135.x * 2.0;
+    MATC_PRECISE float s137 = t135.y * 2.0;
+    MATC_PRECISE vec3 t138 = vec3(s136, s137, 0.0);
+    bool b139 = !(isnan(t138.x) || isinf(t138.x));
+    bool b140 = !(isnan(t138.y) || isinf(t138.y));
+    bool b141 = b139 && b140;
+    MATC_PRECISE float s142 = b141 ? t138.x : 0.0;
+    MATC_PRECISE float s143 = b141 ? t138.y : 0.0;
+    MATC_PRECISE float s144 = floor(s142);
+    MATC_PRECISE float s145 = s142 - s144;
+    bool b146 = s145 >= 1.0;
+    MATC_PRECISE float s147 = b146 ? 0.0 : s145;
+    MATC_PRECISE float s148 = floor(s143);
+    MATC_PRECISE float s149 = s143 - s148;
+    bool b150 = s149 >= 1.0;
+    MATC_PRECISE float s151 = b150 ? 0.0 : s149;
+    MATC_PRECISE float s152 = float(textureSize(matc_bitmap_4, 0).x);
+    MATC_PRECISE float s153 = s147 * s152;
+    MATC_PRECISE float s154 = floor(s153);
+    int i155 = int(s154);
+    int i156 = textureSize(matc_bitmap_4, 0).x - 1;
+    int i157 = min(i155, i156);
+    MATC_PRECISE float s158 = float(textureSize(matc_bitmap_4, 0).y);
+    MATC_PRECISE float s159 = s151 * s158;
+    MATC_PRECISE float s160 = floor(s159);
+    int i161 = int(s160);
+    int i162 = textureSize(matc_bitmap_4, 0).y - 1;
+    int i163 = min(i161, i162);
+    int i164 = i162 - i163;
+    MATC_PRECISE vec4 f165 = texelFetch(matc_bitmap_4, ivec2(i157, i164), 0);
+    MATC_PRECISE float s166 = b141 ? f165.x : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE float s167 = b141 ? f165.y : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE float s168 = b141 ? f165.z : uintBitsToFloat(0x7fc00000u);
+    MATC_PRECISE vec3 t169 = vec3(s166, s167, s168);   // tex
+    MATC_PRECISE float s170 = matc_minimum(t169.x, 0.5);
+    MATC_PRECISE float s171 = matc_minimum(t169.y, 0.5);
+    MATC_PRECISE float s172 = matc_minimum(t169.z, 0.5);
+    MATC_PRECISE vec3 t173 = vec3(s170, s171, s172);
+    MATC_PRECISE float s174 = t134.x * t173.x;
+    MATC_PRECISE float s175 = t134.y * t173.y;
+    MATC_PRECISE float s176 = t134.z * t173.z;
+    MATC_PRECISE vec3 t177 = vec3(s174, s175, s176);
+    return t177;
 }
 
 vec3 matc_every_fragment_displacement_front(MatcSurface s)
 {
-    MATC_PRECISE vec3 t0 = vec3(s.layer_vertex.x, s.layer_vertex.y, s.layer_vertex.z);   // pos
-    MATC_PRECISE vec3 t1 = (t0 * vec3(3.0));
-    MATC_PRECISE vec3 t2 = matc_noise0(t1);   // n0
-    MATC_PRECISE vec3 t3 = matc_maximum(t2, vec3(0.25));
-    MATC_PRECISE vec3 t4 = (t3 * vec3(0.01));
-    return t4;
+    MATC_PRECISE float s1 = s.layer_vertex.x * 3.0;
+    MATC_PRECISE float s2 = s.layer_vertex.y * 3.0;
+    MATC_PRECISE float s3 = s.layer_vertex.z * 3.0;
+    MATC_PRECISE vec3 t4 = vec3(s1, s2, s3);
+    MATC_PRECISE float s5 = matc_noise_perlin(t4);
+    MATC_PRECISE float s6 = s5 * 0.5;
+    MATC_PRECISE float s7 = s6 + 0.5;
+    MATC_PRECISE vec3 t8 = vec3(s7, s7, s7);   // n0
+    MATC_PRECISE float s9 = matc_maximum(t8.x, 0.25);
+    MATC_PRECISE float s10 = matc_maximum(t8.y, 0.25);
+    MATC_PRECISE float s11 = matc_maximum(t8.z, 0.25);
+    MATC_PRECISE vec3 t12 = vec3(s9, s10, s11);
+    MATC_PRECISE float s13 = t12.x * 0.01;
+    MATC_PRECISE float s14 = t12.y * 0.01;
+    MATC_PRECISE float s15 = t12.z * 0.01;
+    MATC_PRECISE vec3 t16 = vec3(s13, s14, s15);
+    return t16;
 }
 
 vec3 matc_every_fragment_audio_front(MatcSurface s)
 {
-    MATC_PRECISE vec3 t0 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
-    MATC_PRECISE vec3 t1 = (t0 * vec3(5.0));
-    MATC_PRECISE vec3 t2 = matc_noise1(t1);   // n1
-    return t2;
+    MATC_PRECISE vec3 t1 = vec3(s.layer_map_u.x, s.layer_map_v.y, 0.0);   // uv
+    MATC_PRECISE float s2 = t1.x * 5.0;
+    MATC_PRECISE float s3 = t1.y * 5.0;
+    MATC_PRECISE vec3 t4 = vec3(s2, s3, 0.0);
+    MATC_PRECISE float s5 = matc_noise_perlin(t4);
+    MATC_PRECISE vec3 t6 = vec3(s5, s5, s5);   // n1
+    return t6;
 }
 
 vec3 matc_every_fragment_audio_back(MatcSurface s)
