@@ -31,6 +31,7 @@ COMMANDS = {
     "bench": "bench_cmd",
     "import": "import_cmd",
     "fmt": "fmt_cmd",
+    "build": "build_cmd",
 }
 
 

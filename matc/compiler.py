@@ -21,6 +21,7 @@ class CompileResult:
     program: Optional[Program]          # None when there were errors
     diagnostics: list = field(default_factory=list)
     ir_dumps: list = field(default_factory=list)   # (material, pass, text) for --emit ir
+    imports: tuple = ()             # real paths of every file the inputs' imports read
 
 
 def _sorted(diags):
@@ -73,9 +74,11 @@ def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None) -> Co
     scene = _scene(scene, diags)
     dumps: list = []
     out: list[Material] = []
+    imports: set = set()
     for p in paths:
         inp = read_input(p, kind)
         diags += inp.diagnostics
+        imports.update(inp.imports)
         for m in _select(inp.materials, materials_wanted, inp.path, diags):
             m = _apply_scene(m, scene, diags)
             if emit_ir:
@@ -92,7 +95,7 @@ def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None) -> Co
     ok = not has_errors(diags)
     source = (os.fspath(paths[0]) if not isinstance(paths[0], Source) else paths[0].name) if paths else None
     return CompileResult(Program(tuple(out), source) if ok else None,
-                         _sorted(diags), dumps)
+                         _sorted(diags), dumps, tuple(sorted(imports)))
 
 
 def compile_paths(paths: Sequence[str], *, optimise: bool = True, emit_ir: bool = False,

@@ -116,6 +116,7 @@ CODES: dict[str, Code] = {c.code: c for c in (
     # the command line
     Code("E900", "io-error", _E, "An output file cannot be written.", TROUBLE),
     Code("E901", "usage", _E, "The command line asks for something matc cannot do.", TROUBLE),
+    Code("E930", "bad-manifest", _E, "A build manifest (matc build) that is not TOML, has an unknown key or value, matches no file, or writes two targets to one file.", TROUBLE),
 )}
 
 

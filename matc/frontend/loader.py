@@ -57,6 +57,7 @@ class Loaded:
     module: Optional[A.Module]
     materials: list = field(default_factory=list)   # ir.Material, this file's own
     diagnostics: list = field(default_factory=list)
+    imports: tuple = ()             # real paths of every file read for its imports, sorted
 
 
 class _Imports:
@@ -129,7 +130,7 @@ def load_source(text: str, path: str) -> Loaded:
     for item, key in imports:
         if key != top and not graph.closure(key) & scope.used_imports:
             diags.append(diag("W408", f"nothing from \"{display(item.path)}\" is used", item.span))
-    return Loaded(module, materials, dedupe(diags))
+    return Loaded(module, materials, dedupe(diags), tuple(sorted(graph.visited - {top})))
 
 
 def _collect_imports(module, path, key, scope, diags, graph: _Imports) -> list:

@@ -47,6 +47,7 @@ class Baked(Outcome):
     material: Optional[str] = None      # the material baked
     result: Optional[object] = None     # matc.runtime.bake.BakeResult, when written to a file
     pixels: Optional[object] = None     # (height, width, channels) array, when baked to memory
+    imports: tuple = ()                 # real paths of the files the source's imports read
 
 
 @dataclass
@@ -75,12 +76,16 @@ def _scene(options: ContextOptions):
     return load_scene(options.scene) if options.scene else None
 
 
-def load_material(source, material: Optional[str], input_format: Optional[str], scene, verb: str, diags: list):
+def load_material(source, material: Optional[str], input_format: Optional[str], scene, verb: str, diags: list,
+                  imports: Optional[list] = None):
     """Compile ``source`` and pick its one material (or ``material``); the
-    compile's diagnostics go into ``diags``; None when the source has errors.
+    compile's diagnostics go into ``diags`` (and the files its imports read
+    into ``imports``); None when the source has errors.
     MatcError E901 when there is no material, or several and none chosen."""
     res = compile_paths([source], kind=input_format, materials=[material] if material else None, scene=scene)
     diags.extend(res.diagnostics)
+    if imports is not None:
+        imports.extend(res.imports)
     if res.program is None:
         return None
     mats = res.program.materials
@@ -165,15 +170,22 @@ def _guard(out: Optional[str], source, options: ContextOptions) -> None:
 # --------------------------------------------------------------------------- the runs
 
 
-def bake_texture(source, out: Optional[str] = None, *, settings=None, material: Optional[str] = None,
+@dataclass(frozen=True)
+class BakeJob:
+    """A bake ready to run: everything matc.runtime.bake needs (picklable, so a
+    cluster's workers can take it)."""
+    material: object                    # matc.ir.fragments.Material
+    settings: object                    # matc.runtime.bake.BakeSettings
+    context: object                     # matc.runtime.context.BakeContext
+    source_sha256: Optional[str]
+
+
+def prepare_bake(source, out: Optional[str] = None, *, settings=None, material: Optional[str] = None,
                  context: Optional[ContextOptions] = None, normal: Optional[str] = None,
-                 view: Optional[str] = None, input_format: Optional[str] = None,
-                 progress: Optional[Callable[[str, int, int], None]] = None) -> Baked:
-    """Bake ``source``'s material (matc.runtime.bake.BakeSettings ``settings``) over the
-    bake plane: to ``out`` (.exr or .png, atomically) or, when ``out`` is None,
-    to ``Baked.pixels``.  ``normal`` and ``view`` are X,Y,Z specs of the
-    plane's normal and the direction to the viewer.  ``progress(material,
-    rows_done, rows_total)`` is called after each band of a file bake."""
+                 view: Optional[str] = None, input_format: Optional[str] = None) -> tuple[Baked, Optional[BakeJob]]:
+    """Everything of :func:`bake_texture` before the pixels: compile, choose the
+    material, build and check the context.  The job is None when the result's
+    diagnostics say why it cannot bake."""
     from matc.runtime.bake import BakeSettings
     settings = settings or BakeSettings()
     options = context or ContextOptions()
@@ -185,9 +197,11 @@ def bake_texture(source, out: Optional[str] = None, *, settings=None, material: 
         if sc is not None and options.alternative:
             # the options override the scene, also for the paths compile takes
             sc = dataclasses.replace(sc, alternative=options.alternative, alternatives={})
-        mat = load_material(source, material, input_format, sc, "bake", got.diagnostics)
+        imported: list = []
+        mat = load_material(source, material, input_format, sc, "bake", got.diagnostics, imported)
+        got.imports = tuple(imported)
         if mat is None:
-            return got
+            return got, None
         got.material = mat.name
         ctx = build_context(sc, options, options.alternative, base_bitmaps=vml_bitmaps(source, input_format))
         ch: dict = {}
@@ -197,7 +211,7 @@ def bake_texture(source, out: Optional[str] = None, *, settings=None, material: 
             ch["view"] = ctxmod.normalize(ctxmod.parse_numbers(view, 3, "--view"), "view direction")
         ctx = ctx.replace(**ch)
 
-        from matc.runtime.bake import bake_array, bake_to_file, check_settings, file_kind
+        from matc.runtime.bake import check_settings, file_kind
         from matc.runtime.evaluate import check_context
         check_settings(settings)
         if out is not None:
@@ -205,12 +219,34 @@ def bake_texture(source, out: Optional[str] = None, *, settings=None, material: 
         missing = check_context(mat, settings.output, settings.side, ctx)
         if missing:
             got.diagnostics.extend(missing)
-            return got
+            return got, None
+        return got, BakeJob(mat, settings, ctx, _sha256(source) if out is not None else None)
+    except MatcError as e:
+        got.diagnostics.extend(e.diagnostics)
+    return got, None
+
+
+def bake_texture(source, out: Optional[str] = None, *, settings=None, material: Optional[str] = None,
+                 context: Optional[ContextOptions] = None, normal: Optional[str] = None,
+                 view: Optional[str] = None, input_format: Optional[str] = None,
+                 progress: Optional[Callable[[str, int, int], None]] = None) -> Baked:
+    """Bake ``source``'s material (matc.runtime.bake.BakeSettings ``settings``) over the
+    bake plane: to ``out`` (.exr or .png, atomically) or, when ``out`` is None,
+    to ``Baked.pixels``.  ``normal`` and ``view`` are X,Y,Z specs of the
+    plane's normal and the direction to the viewer.  ``progress(material,
+    rows_done, rows_total)`` is called after each band of a file bake."""
+    got, job = prepare_bake(source, out, settings=settings, material=material, context=context, normal=normal,
+                            view=view, input_format=input_format)
+    if job is None:
+        return got
+    from matc.runtime.bake import bake_array, bake_to_file
+    try:
         if out is None:
-            got.pixels = bake_array(mat, settings, ctx)
+            got.pixels = bake_array(job.material, job.settings, job.context)
         else:
-            rows = (lambda done, total: progress(mat.name, done, total)) if progress else None
-            got.result = bake_to_file(mat, settings, out, ctx, source_sha256=_sha256(source), progress=rows)
+            rows = (lambda done, total: progress(got.material, done, total)) if progress else None
+            got.result = bake_to_file(job.material, job.settings, out, job.context,
+                                      source_sha256=job.source_sha256, progress=rows)
     except MatcError as e:
         got.diagnostics.extend(e.diagnostics)
     return got

@@ -189,6 +189,7 @@ class Input:
     kind: str
     materials: list = field(default_factory=list)
     diagnostics: list = field(default_factory=list)
+    imports: tuple = ()            # real paths of the files its imports read (.mat only)
 
 
 def sniff(path: str, data: bytes) -> str:
@@ -249,4 +250,4 @@ def read_input(path, kind: Optional[str] = None, data: Optional[bytes] = None) -
         return Input(name, kind, list(program.materials) if program else [], list(diags))
     from matc.frontend.loader import load_source
     loaded = load_source(text, name)
-    return Input(name, kind, loaded.materials, loaded.diagnostics)
+    return Input(name, kind, loaded.materials, loaded.diagnostics, loaded.imports)
