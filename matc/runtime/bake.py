@@ -422,16 +422,24 @@ class _Writer:
 
 def bake_to_file(material: Material, settings: BakeSettings, path: str, context: Optional[BakeContext] = None,
                  *, source_sha256: Optional[str] = None, progress: Optional[Callable[[int, int], None]] = None,
-                 band_points: Optional[int] = None) -> BakeResult:
+                 band_points: Optional[int] = None, bands: Optional[tuple] = None) -> BakeResult:
     """Bake to ``path`` (.exr or .png), atomically.  ``progress(rows_done,
     rows_total)`` is called after each band.  With ``settings.shrink_constant``
-    a bake whose pixels are all equal is written as 1 x 1."""
+    a bake whose pixels are all equal is written as 1 x 1.  ``bands``: (the
+    engine's name, its description, the bands top to bottom as bake_bands
+    yields them) computed elsewhere (matc build on a cluster) to write here."""
     context = context or BakeContext()
     check_settings(settings)
     kind = file_kind(path)
     t0 = time.perf_counter()
-    eng = start_engine(material, settings, context)
-    meta = metadata(material, settings, context, source_sha256, eng.description)
+    if bands is None:
+        eng = start_engine(material, settings, context)
+        name, description = eng.name, eng.description
+        computed = bake_bands(material, settings, context, band_points=band_points, started=eng)
+    else:
+        eng = None
+        name, description, computed = bands
+    meta = metadata(material, settings, context, source_sha256, description)
     const = _Constancy()
     # Imported before the write starts: inside it a signal raises Interrupted at
     # any bytecode, and one raised while the binding builds its enums at import
@@ -445,7 +453,7 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
             try:
                 # Written here, on the calling thread, while the numpy engine's workers
                 # evaluate the next bands.
-                for y0, y1, px in bake_bands(material, settings, context, band_points=band_points, started=eng):
+                for y0, y1, px in computed:
                     const.add(px)
                     w.write(y0, y1, px)
                     if progress is not None:
@@ -463,5 +471,6 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
                 w.write(0, 1, np.asarray(value, dtype=settings.dtype).reshape(1, 1, -1))
                 w.close()
     finally:
-        eng.close()         # bake_bands closes it too; closing twice is harmless
-    return BakeResult(path, width, height, settings.channels, value, time.perf_counter() - t0, eng.name)
+        if eng is not None:
+            eng.close()     # bake_bands closes it too; closing twice is harmless
+    return BakeResult(path, width, height, settings.channels, value, time.perf_counter() - t0, name)
