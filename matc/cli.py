@@ -32,6 +32,7 @@ COMMANDS = {
     "import": "import_cmd",
     "fmt": "fmt_cmd",
     "build": "build_cmd",
+    "lsp": "lsp_cmd",
 }
 
 
