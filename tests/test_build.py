@@ -1,0 +1,201 @@
+"""matc build on local cores: the manifest, the record, what is remade and
+what is not, failures and interruption (matc-build(1))."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from cli_support import ROOT, matc
+from matc.build.plan import build
+
+STD = ROOT / "stdlib_materials"
+
+MANIFEST = """\
+[build]
+out = "out/{stem}/{material}_{map}_{size}.{ext}"
+
+[[build.target]]
+sources = ["materials/*.mat"]
+maps = ["color"]
+sizes = ["16", "8x4"]
+formats = ["exr", "png"]
+"""
+
+
+def _library(tmp_path: Path, manifest: str = MANIFEST) -> Path:
+    lib = tmp_path / "lib"
+    (lib / "materials").mkdir(parents=True)
+    (lib / "materials" / "shared.mat").write_text("fn tint(x) = x * rgb(0.8, 0.6, 0.4)\n")
+    (lib / "materials" / "uses.mat").write_text(
+        'import "shared.mat"\nmaterial uses {\n    output color(front: tint(noise(perlin, geometry("map_u"))))\n}\n')
+    (lib / "materials" / "alone.mat").write_text(
+        "material alone {\n    output color(front: rgb(0.1, 0.2, 0.3))\n}\n")
+    (lib / "matc.toml").write_text(manifest)
+    return lib
+
+
+def _outputs(lib: Path) -> dict:
+    return {str(p.relative_to(lib)): p.read_bytes() for p in sorted((lib / "out").rglob("*")) if p.is_file()}
+
+
+def _made(res) -> list:
+    return sorted(m.out for m in res.made if m.status == 0)
+
+
+def test_first_build_makes_every_target_and_records_what_it_read(tmp_path):
+    lib = _library(tmp_path)
+    res = build(str(lib / "matc.toml"), jobs=2)
+    assert res.exit_status() == 0, [m.report for m in res.made]
+    # shared.mat has no material: 2 materials x 2 sizes x 2 formats
+    assert len(_made(res)) == 8 and not res.failed
+    rec = json.loads((lib / "out" / ".matc-build.json").read_text())
+    entry = rec["outputs"]["out/uses/uses_color_16x16.exr"]
+    assert set(entry["inputs"]) == {"materials/uses.mat", "materials/shared.mat"}
+    assert entry["command"].startswith("matc bake materials/uses.mat -o out/uses/uses_color_16x16.exr")
+    assert set(rec["outputs"]["out/alone/alone_color_8x4.png"]["inputs"]) == {"materials/alone.mat"}
+
+
+def test_a_built_file_is_what_matc_bake_writes(tmp_path):
+    lib = _library(tmp_path)
+    assert build(str(lib / "matc.toml"), jobs=1).exit_status() == 0
+    r = matc("bake", "materials/uses.mat", "-o", "baked.exr", "--size", "8x4", cwd=lib)
+    assert r.returncode == 0, r.stderr
+    assert (lib / "baked.exr").read_bytes() == (lib / "out/uses/uses_color_8x4.exr").read_bytes()
+
+
+def test_nothing_changed_remakes_nothing(tmp_path):
+    lib = _library(tmp_path)
+    build(str(lib / "matc.toml"), jobs=2)
+    before = _outputs(lib)
+    res = build(str(lib / "matc.toml"), jobs=2)
+    assert res.made == [] and len(res.fresh) == 8 and res.exit_status() == 0
+    assert _outputs(lib) == before
+
+
+def test_editing_an_imported_file_remakes_exactly_its_dependents(tmp_path):
+    lib = _library(tmp_path)
+    build(str(lib / "matc.toml"), jobs=2)
+    (lib / "materials" / "shared.mat").write_text("fn tint(x) = x * rgb(0.2, 0.6, 0.4)\n")
+    plan = build(str(lib / "matc.toml"), dry_run=True)
+    assert sorted(t.out for t, _ in plan.planned) == sorted(
+        f"out/uses/uses_color_{s}.{e}" for s in ("16x16", "8x4") for e in ("exr", "png"))
+    assert {why for _, why in plan.planned} == {"materials/shared.mat changed"}
+    res = build(str(lib / "matc.toml"), jobs=2)
+    assert len(_made(res)) == 4 and all("/uses/" in m for m in _made(res))
+
+
+def test_deleting_an_imported_file_remakes_and_fails_its_dependents_only(tmp_path):
+    lib = _library(tmp_path)
+    build(str(lib / "matc.toml"), jobs=2)
+    (lib / "materials" / "shared.mat").unlink()
+    res = build(str(lib / "matc.toml"), jobs=2)
+    assert res.exit_status() == 1
+    assert sorted(m.out for m in res.failed) == sorted(
+        f"out/uses/uses_color_{s}.{e}" for s in ("16x16", "8x4") for e in ("exr", "png"))
+    assert all("shared.mat" in m.report for m in res.failed)
+    assert len(res.fresh) == 4
+    # a failed target is remade next time, whatever changed
+    again = build(str(lib / "matc.toml"), dry_run=True)
+    assert {t.out for t, _ in again.planned} == {m.out for m in res.failed}
+
+
+def test_settings_and_force_remake(tmp_path):
+    lib = _library(tmp_path)
+    build(str(lib / "matc.toml"), jobs=2)
+    (lib / "matc.toml").write_text(MANIFEST + "samples = 4\n")
+    plan = build(str(lib / "matc.toml"), dry_run=True)
+    assert len(plan.planned) == 8 and {w for _, w in plan.planned} == {"its settings or matc's version changed"}
+    build(str(lib / "matc.toml"), jobs=2)
+    assert len(build(str(lib / "matc.toml"), force=True, jobs=2).made) == 8
+
+
+def test_a_deleted_output_is_remade(tmp_path):
+    lib = _library(tmp_path)
+    build(str(lib / "matc.toml"), jobs=2)
+    (lib / "out/alone/alone_color_8x4.png").unlink()
+    res = build(str(lib / "matc.toml"), jobs=2)
+    assert _made(res) == ["out/alone/alone_color_8x4.png"]
+
+
+def test_a_failing_target_does_not_stop_the_others(tmp_path):
+    lib = _library(tmp_path)
+    (lib / "materials" / "broken.mat").write_text("material broken {\n    output color(front: nowhere)\n}\n")
+    r = matc("build", cwd=lib)
+    assert r.returncode == 1
+    err = r.stderr.decode()
+    assert "E104" in err and "8 made" in err and "failed" in err
+    assert len(_outputs(lib)) == 9          # 8 images and the record
+    rec = json.loads((lib / "out" / ".matc-build.json").read_text())
+    assert not any("broken" in k for k in rec["outputs"])
+
+
+@pytest.mark.parametrize("manifest, where, says", [
+    ("[build]\nout = 'x\n", "matc.toml:2:", "not valid TOML"),
+    ("[build]\n[[build.target]]\nsources = ['materials/*.mat']\nsizez = ['16']\n", "matc.toml:4:1", "unknown key 'sizez'"),
+    ("[build]\n[[build.target]]\nsources = ['nothing/*.mat']\n", "matc.toml:3:1", "matches no file"),
+    ("[build]\nout = 'out/x.{ext}'\n[[build.target]]\nsources = ['materials/*.mat']\n", "matc.toml:", "two targets write"),
+    ("[build]\n[[build.target]]\nsources = ['materials/*.mat']\nsizes = ['0x9']\n", "matc.toml:4:1", "is not W or WxH"),
+    ("[build]\n[[build.target]]\nsources = ['materials/*.mat']\nsamples = 'many'\n", "matc.toml:4:1", "'samples' must be int"),
+    ("[build]\n[[build.target]]\nsources = ['materials/*.mat']\nout = 'o/{colour}.png'\n", "matc.toml:4:1", "unknown fields {colour}"),
+    ("[lint]\n", "matc.toml", "no [build] table"),
+])
+def test_a_bad_manifest_is_e930_with_its_place_and_exit_2(tmp_path, manifest, where, says):
+    lib = _library(tmp_path, manifest)
+    r = matc("build", cwd=lib)
+    err = r.stderr.decode()
+    assert r.returncode == 2 and "E930" in err and where in err and says in err, err
+    assert not (lib / "out").exists()
+
+
+def test_pyproject_tool_matc_build(tmp_path):
+    lib = _library(tmp_path)
+    text = (lib / "matc.toml").read_text().replace("[build]", "[tool.matc.build]").replace(
+        "[[build.target]]", "[[tool.matc.build.target]]")
+    (lib / "matc.toml").unlink()
+    (lib / "pyproject.toml").write_text("[project]\nname = 'x'\n" + text)
+    r = matc("build", "pyproject.toml", "-q", cwd=lib)
+    assert r.returncode == 0, r.stderr
+    assert len(_outputs(lib)) == 9
+
+
+def test_dry_run_lists_and_makes_nothing(tmp_path):
+    lib = _library(tmp_path)
+    r = matc("build", "--dry-run", cwd=lib)
+    assert r.returncode == 0
+    assert r.stdout.decode().count("never built") == 8
+    assert not (lib / "out").exists()
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGINT") or os.name != "posix", reason="POSIX signals")
+def test_ctrl_c_leaves_no_partial_file_and_a_consistent_record(tmp_path):
+    lib = _library(tmp_path, MANIFEST.replace('sizes = ["16", "8x4"]', 'sizes = ["512", "384", "256"]')
+                   .replace('formats = ["exr", "png"]', 'formats = ["exr"]\nsamples = 16'))
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    p = subprocess.Popen([sys.executable, "-m", "matc", "build", "-j", "2"], cwd=lib, env=env,
+                         stderr=subprocess.PIPE, start_new_session=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not list((lib / "out").rglob("*.exr")):
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGINT)       # as a terminal's Ctrl-C: the whole process group
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 128 + signal.SIGINT, err.decode()
+    left = [f.name for f in (lib / "out").rglob("*") if "matc-tmp" in f.name]
+    assert left == []
+    rec = json.loads((lib / "out" / ".matc-build.json").read_text())
+    from matc.build.record import file_hash
+    for out in rec["outputs"]:
+        assert (lib / out).is_file()
+    made = {str(f.relative_to(lib)) for f in (lib / "out").rglob("*.exr")}
+    assert set(rec["outputs"]) <= made
+    # the next build makes exactly what is missing or unrecorded
+    res = build(str(lib / "matc.toml"), jobs=2)
+    assert res.exit_status() == 0 and len(res.made) + len(res.fresh) == 6
+    assert all(file_hash(str(lib / f)) != "missing" for f in rec["outputs"])
