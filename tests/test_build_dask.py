@@ -1,0 +1,140 @@
+"""matc build --scheduler on a real Dask cluster: a scheduler and two workers
+started here on 127.0.0.1 (matc-build(1), "Distributed")."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from cli_support import ROOT
+
+distributed = pytest.importorskip("distributed", reason="matc[dask] is not installed")
+
+from matc.build.plan import build  # noqa: E402
+
+PRELOAD = ROOT / "tests" / "build_support" / "explode_preload.py"
+
+MANIFEST = """\
+[build]
+out = "out/{material}_{map}_{size}.{ext}"
+
+[[build.target]]
+sources = ["materials/*.mat"]
+maps = ["color"]
+sizes = ["160x96"]
+formats = ["exr", "png"]
+samples = 4
+"""
+
+
+def _library(tmp_path: Path, names) -> Path:
+    lib = tmp_path / "lib"
+    (lib / "materials").mkdir(parents=True)
+    for i, name in enumerate(names):
+        (lib / "materials" / f"{name}.mat").write_text(
+            f'import "common.mat"\nmaterial {name} {{\n'
+            f'    output color(front: turbulence(geometry("map_u") * {i + 2}) * rgb(0.9, 0.5, 0.2))\n}}\n')
+    (lib / "matc.toml").write_text(MANIFEST)
+    return lib
+
+
+class Cluster:
+    def __init__(self, tmp_path: Path, workers: int = 2):
+        self.dir = tmp_path / "cluster"
+        self.dir.mkdir()
+        self.env = {**os.environ, "PYTHONPATH": str(ROOT), "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+        sched_file = self.dir / "scheduler.json"
+        self.scheduler = self._start("distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
+                                     "--dashboard-address", "127.0.0.1:0", "--scheduler-file", str(sched_file))
+        deadline = time.monotonic() + 60
+        while not sched_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        self.address = json.loads(sched_file.read_text())["address"]
+        assert self.address.startswith("tcp://127.0.0.1:")
+        self.workers = [self._start("distributed.cli.dask_worker", self.address, "--nworkers", "1",
+                                    "--nthreads", "1", "--host", "127.0.0.1", "--dashboard-address",
+                                    "127.0.0.1:0", "--no-nanny", "--preload", str(PRELOAD))
+                        for _ in range(workers)]
+        with distributed.Client(self.address, timeout=30) as c:
+            c.wait_for_workers(workers, timeout=60)
+
+    def _start(self, module, *args):
+        return subprocess.Popen([sys.executable, "-m", module, *args], env=self.env, cwd=self.dir,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    def close(self):
+        for p in [*self.workers, self.scheduler]:
+            p.kill()
+            p.wait(30)
+
+
+@pytest.fixture
+def cluster(tmp_path):
+    c = Cluster(tmp_path)
+    yield c
+    c.close()
+
+
+def _files(lib: Path) -> dict:
+    return {str(p.relative_to(lib)): p.read_bytes() for p in sorted((lib / "out").rglob("*")) if p.is_file()}
+
+
+def test_a_distributed_build_is_byte_identical_to_a_local_one(tmp_path, cluster):
+    names = [f"m{i}" for i in range(4)]
+    local = _library(tmp_path / "local", names)
+    remote = _library(tmp_path / "remote", names)
+    shutil.copy(ROOT / "stdlib_materials" / "common.mat", local / "materials" / "common.mat")
+    shutil.copy(ROOT / "stdlib_materials" / "common.mat", remote / "materials" / "common.mat")
+    assert build(str(local / "matc.toml"), jobs=2).exit_status() == 0
+    res = build(str(remote / "matc.toml"), scheduler=cluster.address)
+    assert res.exit_status() == 0, [m.report for m in res.made]
+    assert len(res.made) == 8
+    assert _files(remote) == _files(local)          # the images and the record
+
+
+def test_killing_a_worker_mid_build_loses_nothing(tmp_path, cluster):
+    names = [f"k{i}" for i in range(8)]
+    lib = _library(tmp_path, names)
+    ref = _library(tmp_path / "ref", names)
+    for d in (lib, ref):
+        shutil.copy(ROOT / "stdlib_materials" / "common.mat", d / "materials" / "common.mat")
+    assert build(str(ref / "matc.toml"), jobs=2).exit_status() == 0
+    killed = []
+
+    def on_made(made):
+        if not killed:               # after the first target, one worker dies
+            cluster.workers[0].kill()
+            killed.append(made.out)
+
+    res = build(str(lib / "matc.toml"), scheduler=cluster.address, on_made=on_made)
+    assert killed and res.exit_status() == 0, [m.report for m in res.made]
+    assert _files(lib) == _files(ref)
+    rec = json.loads((lib / "out" / ".matc-build.json").read_text())
+    assert len(rec["outputs"]) == 16
+
+
+def test_a_band_that_raises_on_a_worker_fails_its_target_only(tmp_path, cluster):
+    lib = _library(tmp_path, ["fine", "explode", "also_fine"])
+    shutil.copy(ROOT / "stdlib_materials" / "common.mat", lib / "materials" / "common.mat")
+    res = build(str(lib / "matc.toml"), scheduler=cluster.address)
+    assert res.exit_status() == 1
+    assert sorted(m.out for m in res.failed) == ["out/explode_color_160x96.exr", "out/explode_color_160x96.png"]
+    assert all("cannot bake 'explode'" in m.report for m in res.failed)
+    assert sorted(p.name for p in (lib / "out").glob("*_*.*")) == sorted(
+        f"{n}_color_160x96.{e}" for n in ("fine", "also_fine") for e in ("exr", "png"))
+    rec = json.loads((lib / "out" / ".matc-build.json").read_text())
+    assert not any("explode" in k for k in rec["outputs"])
+
+
+def test_an_unreachable_scheduler_is_a_clear_error(tmp_path):
+    lib = _library(tmp_path, ["a"])
+    shutil.copy(ROOT / "stdlib_materials" / "common.mat", lib / "materials" / "common.mat")
+    res = build(str(lib / "matc.toml"), scheduler="tcp://127.0.0.1:9")
+    assert res.exit_status() == 2
+    assert [d.code for d in res.diagnostics] == ["E901"] and "cannot reach" in res.diagnostics[0].message
