@@ -1,0 +1,194 @@
+"""matc build on a Dask cluster (``--scheduler tcp://HOST:PORT``; the optional
+extra matc[dask]).
+
+The client does everything but the pixels: it reads the manifest, compiles
+each source, builds its bake context (bitmaps included) and writes every
+output file, atomically, where the build runs.  Workers only evaluate row
+bands: a task is (the bake job, the engine, a band of rows) -> pixels.  The
+client keeps at most WINDOW_PER_WORKER bands per worker in flight, across
+targets in manifest order, and writes each target's bands in order as they
+arrive, so memory stays bounded on both sides and a slow band only delays
+its own file.  A worker that dies loses nothing: the scheduler runs its
+bands again elsewhere (every task is a pure function of its arguments).  A
+band that raises fails its target only.
+
+The file is written by the same code as a local bake (bake_to_file, given
+the bands), so a distributed build is byte for byte a local one.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections import deque
+from typing import Callable
+
+import numpy as np
+
+from matc.build.local import Made, _in_root, _relative, bake_request
+from matc.build.manifest import Target
+from matc.build.record import file_hash
+from matc.diagnostics import MatcError, diag
+
+BAND_POINTS = 1 << 18           # points per task: 4 tasks for a 1024² bake; ~1 MiB of pixels each
+WINDOW_PER_WORKER = 3           # bands in flight per worker: one running, two queued
+CONNECT_TIMEOUT_S = 10
+
+_started: dict = {}             # on a worker: the engines started for recent jobs (job key -> engine)
+
+
+def _start(job, engine: str, key: str):
+    """The engine for ``job`` on this worker, started once per job."""
+    from matc.runtime.bake import start_engine
+    eng = _started.get(key)
+    if eng is None:
+        while len(_started) >= 2:       # a worker serves a few jobs at a time: keep the newest
+            _started.pop(next(iter(_started))).close()
+        settings = dataclasses.replace(job.settings, engine=engine)
+        eng = _started[key] = start_engine(job.material, settings, job.context)
+    return eng
+
+
+def _the_job(job):
+    return job
+
+
+def bake_band(job, engine: str, key: str, rows: tuple) -> tuple:
+    """On a worker: (the engine's description, the pixels of ``rows``)."""
+    from matc.runtime.bake import to_channels
+    eng = _start(job, engine, key)
+    return eng.description, to_channels(eng.band(rows), job.settings)
+
+
+@dataclasses.dataclass
+class _Target:
+    target: Target
+    made: Made | None = None        # set when it failed before any band ran
+    job: object = None              # matc.runtime.render.BakeJob
+    job_ref: object = None          # the job, scattered to the cluster
+    engine: str = ""
+    key: str = ""
+    bands: list = dataclasses.field(default_factory=list)
+    inputs: dict = dataclasses.field(default_factory=dict)
+    report: str = ""
+
+
+def _prepare(t: Target, root: str, client) -> _Target:
+    """Compile ``t`` here and send its job to the cluster (or say why it cannot bake)."""
+    from matc.report import format_text
+    from matc.runtime.bake import band_rows, resolve_engine
+    from matc.runtime.render import prepare_bake
+    st = _Target(t)
+    try:
+        known = {p: file_hash(_in_root(root, p)) for p in t.files()}
+        out = _in_root(root, t.out)
+        settings, context = bake_request(t, root)
+        got, job = prepare_bake(_in_root(root, t.source), out, settings=settings, material=t.material,
+                                context=context)
+        st.report = format_text(got.diagnostics)
+        st.inputs = {_relative(root, _in_root(root, p)): h for p, h in known.items()}
+        st.inputs.update({_relative(root, p): file_hash(p) for p in got.imports})
+        if job is None:
+            st.made = Made(t.out, got.exit_status() or 1, st.report)
+            return st
+        st.job = job
+        st.engine, _ = resolve_engine(job.settings, job.material)
+        st.key = f"{t.out}:{job.source_sha256}"
+        # A task that gives the job, not scattered data: when the worker that
+        # holds it dies, the scheduler runs the task again elsewhere (scattered
+        # data would be lost, and every band that needs it cancelled).
+        st.job_ref = client.submit(_the_job, job, pure=False)
+        step = band_rows(job.settings, BAND_POINTS)
+        st.bands = [(y0, min(job.settings.height, y0 + step)) for y0 in range(0, job.settings.height, step)]
+    except MatcError as e:
+        st.made = Made(t.out, 2, format_text(e.diagnostics))
+    return st
+
+
+def connect(scheduler: str):
+    """A client of the scheduler at ``scheduler`` (MatcError E901 when there is none to reach)."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise MatcError([diag("E901", "--scheduler needs Dask: pip install 'matc[dask]'")])
+    try:
+        return Client(scheduler, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as e:
+        raise MatcError([diag("E901", f"cannot reach the Dask scheduler at {scheduler}: {e}")])
+
+
+def run_distributed(targets: list[Target], root: str, scheduler: str, on_made: Callable[[Made], None]) -> None:
+    """Make ``targets`` on the cluster behind ``scheduler``; ``on_made`` as run_local."""
+    client = connect(scheduler)
+    try:
+        workers = max(1, len(client.scheduler_info().get("workers", {})))
+        _run(targets, root, client, WINDOW_PER_WORKER * workers, on_made)
+    finally:
+        client.close()
+
+
+def _run(targets, root, client, window: int, on_made) -> None:
+    todo = iter(targets)
+    inflight: deque = deque()       # (_Target, rows, future) in file order; rows None: failed early
+
+    def top_up():
+        while len(inflight) < window:
+            st = next(_pending, None)
+            if st is None:
+                return
+            inflight.append(st)
+
+    def pending():
+        for t in todo:
+            st = _prepare(t, root, client)
+            if st.made is not None:
+                yield (st, None, None)
+                continue
+            for rows in st.bands:
+                yield (st, rows, client.submit(bake_band, st.job_ref, st.engine, st.key, rows, pure=False))
+
+    _pending = pending()
+    top_up()
+    while inflight:
+        st, rows, fut = inflight[0]
+        if rows is None:
+            inflight.popleft()
+            on_made(st.made)
+            top_up()
+            continue
+        on_made(_write(st, inflight, top_up, root))
+
+
+def _write(st: _Target, inflight: deque, top_up, root: str) -> Made:
+    """Write ``st``'s file from its bands at the head of ``inflight``."""
+    from matc.report import format_text
+    from matc.runtime.bake import bake_to_file
+
+    def bands():
+        for _ in st.bands:
+            _st, rows, fut = inflight.popleft()
+            top_up()
+            _desc, px = fut.result()
+            fut.release()
+            # A small array comes back from the cluster read-only (a view of the
+            # message); OpenImageIO's binding refuses those.
+            yield rows[0], rows[1], np.require(px, requirements=["C", "W", "O"])
+
+    try:
+        out = _in_root(root, st.target.out)
+        os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
+        description, _ = inflight[0][2].result()
+        bake_to_file(st.job.material, st.job.settings, out, st.job.context,
+                     source_sha256=st.job.source_sha256, bands=(st.engine, description, bands()))
+        return Made(st.target.out, 0, st.report, st.inputs)
+    except MatcError as e:
+        return Made(st.target.out, 2, st.report + format_text(e.diagnostics))
+    except Exception as e:          # a band raised on its worker: this target fails, the others go on
+        return Made(st.target.out, 2, st.report + f"matc build: {st.target.out}: a band failed on the cluster: "
+                                                  f"{type(e).__name__}: {e}\n")
+    finally:
+        while inflight and inflight[0][0] is st:      # what is left of a target that failed
+            _st, _rows, fut = inflight.popleft()
+            if fut is not None:
+                fut.cancel()
+        top_up()
+        st.job_ref = None

@@ -1,0 +1,171 @@
+"""Make targets: one target is one ``matc bake`` (matc.runtime.render.bake_texture),
+run in a pool of processes on this machine, or on a Dask cluster
+(matc.build.distributed).  A failing target never stops the others."""
+from __future__ import annotations
+
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+from matc.build.manifest import Target
+from matc.build.record import file_hash
+
+
+@dataclass(frozen=True)
+class Made:
+    """What making one target gave (sent back from a worker: plain data only)."""
+    out: str
+    status: int                     # matc bake's exit status; 0 made
+    report: str = ""                # its diagnostics, rendered as matc bake prints them
+    inputs: dict = field(default_factory=dict)   # relative path -> sha256 of what it read
+
+
+def _in_root(root: str, path: str) -> str:
+    return path if os.path.isabs(path) else os.path.join(root, path)
+
+
+def _relative(root: str, path: str) -> str:
+    """A path for the record: relative to the manifest's folder when inside it."""
+    real_root = os.path.realpath(root)
+    real = os.path.realpath(path)
+    try:
+        if os.path.commonpath([real, real_root]) == real_root:
+            return os.path.relpath(real, real_root).replace(os.sep, "/")
+    except ValueError:
+        pass
+    return real
+
+
+def bake_request(target: Target, root: str):
+    """matc.api.bake_texture's arguments for ``target``, paths made absolute."""
+    from matc.runtime.bake import BakeSettings
+    from matc.runtime.render import ContextOptions
+    o = dict(target.options)
+    settings = BakeSettings(output=target.map, side=o.get("side", "front"), width=target.width,
+                            height=target.height, samples=o.get("samples", 1),
+                            precision=o.get("precision", "float32"), format=o.get("format", "half"),
+                            engine=o.get("engine", "auto"), shrink_constant=o.get("shrink_constant", False))
+    env = o.get("environment")
+    if env and env.startswith("image:"):
+        env = "image:" + _in_root(root, env[len("image:"):])
+    context = ContextOptions(scene=_in_root(root, o["scene"]) if o.get("scene") else None,
+                             layers=tuple(o.get("layers", ())),
+                             bitmaps=tuple(f"{k}={_in_root(root, v)}" for k, _, v in
+                                           (b.partition("=") for b in o.get("bitmaps", ()))),
+                             lights=tuple(o.get("lights", ())), environment=env, time=o.get("time"),
+                             alternative=o.get("alternative"))
+    return settings, context
+
+
+def make_target(target: Target, root: str) -> Made:
+    """Bake ``target`` (in whatever process this runs); never raises."""
+    from matc import api
+    from matc.report import format_text
+    try:
+        known = {p: file_hash(_in_root(root, p)) for p in target.files()}
+        out = _in_root(root, target.out)
+        os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
+        settings, context = bake_request(target, root)
+        res = api.bake_texture(_in_root(root, target.source), out, settings=settings, material=target.material,
+                               context=context)
+        inputs = {_relative(root, _in_root(root, p)): h for p, h in known.items()}
+        inputs.update({_relative(root, p): file_hash(p) for p in res.imports})
+        return Made(target.out, res.exit_status(), format_text(res.diagnostics), inputs)
+    except Exception as e:          # a target that breaks fails alone (and says how)
+        return Made(target.out, 2, f"matc build: {target.out}: {type(e).__name__}: {e}\n")
+
+
+class Progress:
+    """One line on a terminal's stderr for the whole build: done/total,
+    failures and the time left; nothing when stderr is not a terminal."""
+
+    def __init__(self, total: int, enabled: Optional[bool] = None):
+        self.total, self.done, self.failed = total, 0, 0
+        self.start = time.monotonic()
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+
+    def __call__(self, made: Made) -> None:
+        self.done += 1
+        self.failed += made.status != 0
+        if not self.enabled:
+            return
+        elapsed = time.monotonic() - self.start
+        left = elapsed / self.done * (self.total - self.done)
+        n = 30 * self.done // max(1, self.total)
+        fail = f", {self.failed} failed" if self.failed else ""
+        sys.stderr.write(f"\rbuilding [{'#' * n}{'.' * (30 - n)}] {self.done}/{self.total}{fail}, "
+                         f"ETA {int(left) // 60}:{int(left) % 60:02d}\033[K")
+        sys.stderr.flush()
+
+    def end(self) -> None:
+        if self.enabled and self.done:
+            sys.stderr.write("\r\033[K")
+            sys.stderr.flush()
+
+
+def _pool_context():
+    import multiprocessing
+    # Not fork: forking a process that has run threads (OpenEXR's pool, GL)
+    # can deadlock the child on an inherited lock.
+    for method in ("forkserver", "spawn"):
+        try:
+            return multiprocessing.get_context(method)
+        except ValueError:
+            continue
+    return None
+
+
+def _worker_start() -> None:
+    """In each worker: SIGINT is the parent's to handle (it stops the build);
+    SIGTERM, the parent's way to stop a worker, still cleans up a file being written."""
+    import signal
+    if hasattr(signal, "SIGINT"):
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def run_local(targets: list[Target], root: str, jobs: int, on_made: Callable[[Made], None]) -> None:
+    """Make ``targets`` on ``jobs`` processes (in this one when jobs is 1),
+    calling ``on_made`` in this process as each one finishes, in the order
+    they finish.  Ctrl-C (KeyboardInterrupt, Interrupted) stops the workers and
+    propagates; what finished before was passed to ``on_made``."""
+    if jobs <= 1 or len(targets) <= 1:
+        for t in targets:
+            on_made(make_target(t, root))
+        return
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(targets)), mp_context=_pool_context(),
+                               initializer=_worker_start)
+    try:
+        pending = {pool.submit(make_target, t, root): t for t in targets}
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for f in done:
+                t = pending.pop(f)
+                try:
+                    made = f.result()
+                except Exception as e:      # the worker process died (killed, out of memory)
+                    made = Made(t.out, 2, f"matc build: {t.out}: the worker stopped: {type(e).__name__}: {e}\n")
+                on_made(made)
+    except BaseException:
+        _stop(pool)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _stop(pool) -> None:
+    """End a pool now: pending targets are dropped, running ones are sent
+    SIGTERM (their half-written output is removed by matc.system.atomic)."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in processes:
+        try:
+            p.terminate()
+        except (OSError, AttributeError):
+            pass
+    for p in processes:
+        try:
+            p.join(10)
+        except (OSError, AttributeError, AssertionError):
+            pass

@@ -1,0 +1,328 @@
+"""The build manifest: ``[build]`` in matc.toml (or ``[tool.matc.build]`` in
+pyproject.toml), expanded into targets.
+
+    [build]
+    out = "build/{material}_{map}.{ext}"    # the default output pattern
+    [[build.target]]
+    sources = ["materials/*.mat"]            # globs, relative to the manifest
+    materials = ["*"]                        # names, or "*" for every one
+    maps = ["color", "displacement"]         # output labels
+    sizes = ["1024", "2048x1024"]
+    formats = ["exr"]                        # exr or png
+    samples = 4                              # and every other matc bake option
+
+Every product of sources x materials x maps x sizes x formats is a target
+with its own output file.  Problems are diagnostics E930 with the manifest's
+line and column where the TOML says where (a bad key, a bad value)."""
+from __future__ import annotations
+
+import dataclasses
+import glob
+import itertools
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional
+
+from matc.diagnostics import MatcError, Span, diag
+from matc.display import display, display_path
+from matc.limits import MAX_SAMPLES
+
+#: option -> (type, default); the bake options a target may set.
+OPTIONS = {
+    "samples": (int, 1),
+    "precision": (str, "float32"),
+    "format": (str, "half"),            # EXR pixel type
+    "engine": (str, "auto"),
+    "side": (str, "front"),
+    "scene": (str, None),
+    "layers": (list, []),
+    "bitmaps": (list, []),
+    "lights": (list, []),
+    "environment": (str, None),
+    "time": (float, None),
+    "alternative": (str, None),
+    "shrink_constant": (bool, False),
+}
+AXES = ("sources", "materials", "maps", "sizes", "formats")
+CHOICES = {"precision": ("float32", "float64"), "format": ("half", "float"), "side": ("front", "back"),
+           "alternative": ("a", "b")}
+FIELDS = {"{stem}", "{material}", "{map}", "{size}", "{ext}", "{samples}", "{precision}", "{format}"}
+DEFAULT_OUT = "build/{stem}/{material}_{map}_{size}.{ext}"
+MAX_TARGETS = 100_000
+
+
+@dataclass(frozen=True)
+class Target:
+    """One output file and everything that decides its bytes."""
+    out: str                    # path, relative to the manifest's folder
+    source: str                 # path, relative to the manifest's folder
+    material: Optional[str]     # None: the source's only material
+    map: str                    # the output label baked
+    width: int
+    height: int
+    options: tuple              # sorted (name, value) of OPTIONS, values JSON-able
+
+    @property
+    def settings(self) -> dict:
+        """Everything but the inputs that decides the output (hashed into the record)."""
+        return {"source": self.source, "material": self.material, "map": self.map,
+                "width": self.width, "height": self.height, **dict(self.options)}
+
+    def option(self, name):
+        return dict(self.options).get(name, OPTIONS[name][1])
+
+    def files(self) -> list[str]:
+        """The inputs known before baking (imports are found while baking)."""
+        o = dict(self.options)
+        out = [self.source]
+        if o.get("scene"):
+            out.append(o["scene"])
+        out += [spec.partition("=")[2] for spec in o.get("bitmaps", ()) if "=" in spec]
+        env = o.get("environment") or ""
+        if env.startswith("image:"):
+            out.append(env[len("image:"):])
+        return out
+
+
+@dataclass(frozen=True)
+class Manifest:
+    path: str                   # the manifest file
+    root: str                   # its folder: every path is relative to it
+    targets: tuple = ()
+    record: str = "build/.matc-build.json"
+    materials_listed: dict = field(default_factory=dict)
+
+
+def _where(text: str, path: str, key: str, table_index: Optional[int]) -> Span:
+    """The line:col of ``key`` in the manifest (the n-th [[build.target]] when given)."""
+    lines = text.split("\n")
+    start = 0
+    if table_index is not None:
+        seen = -1
+        for i, line in enumerate(lines):
+            if re.match(r"\s*\[\[\s*(tool\.matc\.)?build\.target\s*\]\]", line):
+                seen += 1
+                if seen == table_index:
+                    start = i
+                    break
+    for i in range(start, len(lines)):
+        m = re.match(rf"\s*({re.escape(key)})\s*=", lines[i])
+        if m:
+            return Span(path, i + 1, m.start(1) + 1, i + 1, m.end(1) + 1)
+    return Span(path, start + 1, 1, start + 1, 2)
+
+
+def read_manifest(path: str) -> Manifest:
+    """The manifest at ``path`` (matc.toml or pyproject.toml), its targets
+    expanded (MatcError E930 on any problem, all of them at once)."""
+    from matc.system.inputs import ReadError, read_file
+    try:
+        data = read_file(path, 4 << 20)
+    except ReadError as e:
+        raise MatcError([diag("E930", str(e))])
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise MatcError([diag("E930", f"{display_path(path)} is not UTF-8 text")])
+    from matc.report import remember_source
+    remember_source(path, text)         # for the carets under a manifest's problems
+    table = _load_toml(text, path)
+    if Path(path).name == "pyproject.toml":
+        table = table.get("tool", {}).get("matc", {})
+    build = table.get("build")
+    if not isinstance(build, dict):
+        raise MatcError([diag("E930", f"{display_path(path)} has no [build] table "
+                                      f"(see matc-build(1) for an example)")])
+    return expand(build, text, path)
+
+
+def _load_toml(text: str, path: str) -> dict:
+    try:
+        import tomllib
+    except ImportError:             # Python 3.10
+        import tomli as tomllib
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        m = re.search(r"\(at line (\d+), column (\d+)\)", str(e))
+        if m:
+            line, col = int(m.group(1)), int(m.group(2))
+        else:                       # "(at end of document)"
+            lines = text.rstrip("\n").split("\n")
+            line, col = len(lines), len(lines[-1]) + 1
+        msg = re.sub(r"\s*\(at (line \d+, column \d+|end of document)\)", "", str(e)) or "not TOML"
+        raise MatcError([diag("E930", f"not valid TOML: {display(msg)}", Span(path, line, col, line, col + 1))])
+
+
+def expand(build: dict, text: str, path: str) -> Manifest:
+    root = str(Path(path).parent)
+    problems: list = []
+
+    def bad(msg, key, index=None):
+        problems.append(diag("E930", msg, _where(text, path, key, index)))
+
+    default_out = build.get("out", DEFAULT_OUT)
+    record = build.get("record", str(Path(_static_prefix(default_out)) / ".matc-build.json"))
+    for key in build:
+        if key not in ("out", "record", "target"):
+            bad(f"unknown key '{display(key)}' in [build] (known: out, record, target)", key)
+    specs = build.get("target", [])
+    if isinstance(specs, dict):
+        specs = [specs]
+    if not isinstance(specs, list) or not specs:
+        bad("[build] lists no [[build.target]]", "target")
+        specs = []
+    targets: list[Target] = []
+    for i, spec in enumerate(specs):
+        if not isinstance(spec, dict):
+            bad(f"target {i + 1} is not a table", "target")
+            continue
+        targets += _expand_one(spec, i, root, default_out, bad)
+    by_out: dict[str, Target] = {}
+    for t in targets:
+        if "{material}" in t.out:
+            continue                # told apart once the materials are known (resolve_materials)
+        other = by_out.get(os.path.normcase(os.path.normpath(t.out)))
+        if other is not None:
+            bad(f"two targets write {display_path(t.out)} ({_describe(other)} and {_describe(t)}); "
+                f"put {{material}}, {{map}}, {{size}} or {{ext}} in 'out'", "out")
+            break
+        by_out[os.path.normcase(os.path.normpath(t.out))] = t
+    if len(targets) > MAX_TARGETS:
+        bad(f"the manifest expands to {len(targets):,} targets (at most {MAX_TARGETS:,})", "target")
+    if problems:
+        raise MatcError(problems)
+    return Manifest(path, root, tuple(targets), record)
+
+
+def _describe(t: Target) -> str:
+    return f"{t.source}:{t.material or '*'} {t.map} {t.width}x{t.height}"
+
+
+def _static_prefix(pattern: str) -> str:
+    """The folder part of an output pattern before its first field."""
+    head = pattern.split("{", 1)[0].replace("\\", "/")
+    return head.rpartition("/")[0] or "."
+
+
+def _strings(spec, key, default, bad, i) -> list:
+    v = spec.get(key, default)
+    if isinstance(v, str):
+        v = [v]
+    if not isinstance(v, list) or not v or not all(isinstance(s, str) for s in v):
+        bad(f"'{key}' must be a string or a non-empty list of strings", key, i)
+        return []
+    return v
+
+
+def _size(text: str) -> Optional[tuple[int, int]]:
+    m = re.fullmatch(r"\s*(\d{1,6})\s*(?:[xX]\s*(\d{1,6}))?\s*", text)
+    if not m:
+        return None
+    w = int(m.group(1))
+    return w, int(m.group(2) or w)
+
+
+def _expand_one(spec: dict, i: int, root: str, default_out: str, bad) -> list[Target]:
+    known = set(AXES) | set(OPTIONS) | {"out"}
+    for key in spec:
+        if key not in known:
+            bad(f"unknown key '{display(key)}' in target {i + 1} (known: {', '.join(sorted(known))})", key, i)
+    sources = []
+    for pattern in _strings(spec, "sources", None, bad, i):
+        found = sorted(glob.glob(os.path.join(glob.escape(root), pattern), recursive=True))
+        found = [os.path.relpath(f, root) for f in found if os.path.isfile(f)]
+        if not found:
+            bad(f"'{display(pattern)}' matches no file", "sources", i)
+        sources += [f for f in found if f not in sources]
+    materials = _strings(spec, "materials", ["*"], bad, i)
+    maps = _strings(spec, "maps", ["color"], bad, i)
+    sizes = []
+    for s in _strings(spec, "sizes", ["1024"], bad, i):
+        wh = _size(s)
+        if wh is None or not all(1 <= n <= 65536 for n in wh):
+            bad(f"size '{display(s)}' is not W or WxH (1 to 65536)", "sizes", i)
+        else:
+            sizes.append(wh)
+    formats = _strings(spec, "formats", ["exr"], bad, i)
+    for f in formats:
+        if f not in ("exr", "png"):
+            bad(f"format '{display(f)}' is not exr or png", "formats", i)
+    options = []
+    for name, (kind, _default) in OPTIONS.items():
+        if name not in spec:
+            continue
+        v = spec[name]
+        if kind is float and isinstance(v, int) and not isinstance(v, bool):
+            v = float(v)
+        if not isinstance(v, kind) or (kind is int and isinstance(v, bool)) or \
+                (kind is list and not all(isinstance(s, str) for s in v)):
+            bad(f"'{name}' must be {'a list of strings' if kind is list else kind.__name__}", name, i)
+            continue
+        if name in CHOICES and v not in CHOICES[name]:
+            bad(f"'{name}' is '{display(str(v))}'; one of {', '.join(CHOICES[name])}", name, i)
+            continue
+        if name == "samples" and not 1 <= v <= MAX_SAMPLES:
+            bad(f"'samples' must be 1 to {MAX_SAMPLES}", name, i)
+            continue
+        options.append((name, tuple(v) if kind is list else v))
+    out = spec.get("out", default_out)
+    if not isinstance(out, str) or not out:
+        bad("'out' must be a path pattern", "out", i)
+        return []
+    unknown = set(re.findall(r"\{[^}]*\}", out)) - FIELDS
+    if unknown:
+        bad(f"'out' has unknown fields {', '.join(sorted(unknown))} (known: {', '.join(sorted(FIELDS))})", "out", i)
+        return []
+    opts = tuple(sorted(options))
+    targets = []
+    for src, mat, mp, (w, h), fmt in itertools.product(sources, materials, maps, sizes, formats):
+        fields = {"stem": Path(src).stem, "material": mat if mat != "*" else "{material}", "map": mp,
+                  "size": f"{w}x{h}", "ext": fmt, "samples": str(dict(opts).get("samples", 1)),
+                  "precision": dict(opts).get("precision", "float32"), "format": dict(opts).get("format", "half")}
+        path = out
+        for k, v in fields.items():
+            path = path.replace("{" + k + "}", v)
+        targets.append(Target(path, src, None if mat == "*" else mat, mp, w, h, opts))
+    return targets
+
+
+def material_names(source: str) -> Optional[list[str]]:
+    """The materials of ``source`` (for a target with materials = ["*"]); None
+    when it cannot be read or has errors (baking it then says what they are)."""
+    from matc.diagnostics import has_errors
+    from matc.system.inputs import read_input
+    got = read_input(source)
+    names = [m.name for m in got.materials]
+    return None if has_errors(got.diagnostics) and not names else names
+
+
+def resolve_materials(manifest: Manifest, names=material_names) -> tuple[list[Target], list]:
+    """Targets with "*" turned into one target per material of the source (a
+    file of functions only has none); a source that cannot be read or has
+    errors stays one target, which fails with its diagnostics."""
+    out, problems = [], []
+    cache: dict[str, list[str]] = {}
+    for t in manifest.targets:
+        if t.material is not None:
+            out.append(t)
+            continue
+        src = os.path.join(manifest.root, t.source)
+        if src not in cache:
+            cache[src] = names(src)
+        if cache[src] is None:      # baking it reports why, under the source's name
+            out.append(dataclasses.replace(t, out=t.out.replace("{material}", Path(t.source).stem)))
+            continue
+        for name in cache[src]:
+            out.append(Target(t.out.replace("{material}", name), t.source, name, t.map, t.width, t.height,
+                              t.options))
+    seen: dict = {}
+    for t in out:
+        key = os.path.normcase(os.path.normpath(t.out))
+        if key in seen:
+            problems.append(diag("E930", f"two targets write {display_path(t.out)} "
+                                         f"({_describe(seen[key])} and {_describe(t)})"))
+        seen[key] = t
+    return out, problems

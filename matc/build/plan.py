@@ -1,0 +1,91 @@
+"""A build, start to end: read the manifest, find what is stale, make it
+(locally or on a cluster), keep the record consistent after every target."""
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+from matc.build.local import Made, run_local
+from matc.build.manifest import Target, read_manifest, resolve_materials
+from matc.build.record import Record
+from matc.diagnostics import MatcError, Outcome
+
+SAVE_EVERY_S = 1.0      # the record is rewritten at most this often during a build (and at its end)
+
+
+@dataclass
+class Built(Outcome):
+    diagnostics: list = field(default_factory=list)
+    planned: list = field(default_factory=list)     # (target, why) of every stale target
+    fresh: list = field(default_factory=list)       # up-to-date targets
+    made: list = field(default_factory=list)        # Made, in the order they finished
+    record: Optional[str] = None
+
+    @property
+    def failed(self) -> list:
+        return [m for m in self.made if m.status != 0]
+
+    def exit_status(self) -> int:
+        base = super().exit_status()
+        if base:
+            return base
+        return 1 if self.failed else 0
+
+
+def build(manifest_path: str, *, force: bool = False, dry_run: bool = False, jobs: Optional[int] = None,
+          scheduler: Optional[str] = None, on_made: Optional[Callable[[Made], None]] = None,
+          on_plan: Optional[Callable[[list], None]] = None) -> Built:
+    """Make the stale targets of the manifest at ``manifest_path`` (every one
+    with ``force``; none with ``dry_run``, which only plans).  ``jobs``: worker
+    processes (default: every core); ``scheduler``: a Dask scheduler address
+    (tcp://HOST:PORT) to run on instead.  ``on_plan(planned)`` is told what
+    will be made, ``on_made(made)`` each result as it comes."""
+    got = Built()
+    try:
+        manifest = read_manifest(manifest_path)
+        targets, problems = resolve_materials(manifest)
+        if problems:
+            raise MatcError(problems)
+        record = Record.load(os.path.join(manifest.root, manifest.record))
+        got.record = record.path
+        hashes: dict = {}
+        for t in targets:
+            why = "--force" if force else record.stale(t, manifest.root, hashes)
+            (got.planned.append((t, why)) if why else got.fresh.append(t))
+        if on_plan:
+            on_plan(got.planned)
+        if dry_run or not got.planned:
+            return got
+        _make(got, [t for t, _ in got.planned], manifest.root, record, jobs, scheduler, on_made)
+    except MatcError as e:
+        got.diagnostics.extend(e.diagnostics)
+    return got
+
+
+def _make(got: Built, targets: list[Target], root: str, record: Record, jobs, scheduler, on_made) -> None:
+    by_out = {t.out: t for t in targets}
+    last_save = [time.monotonic()]
+
+    def made(m: Made) -> None:
+        got.made.append(m)
+        t = by_out[m.out]
+        if m.status == 0:
+            record.update(t, m.inputs, root)
+        else:
+            record.forget(t)        # remade next time, whatever changed
+        if time.monotonic() - last_save[0] >= SAVE_EVERY_S:
+            record.save()
+            last_save[0] = time.monotonic()
+        if on_made:
+            on_made(m)
+
+    try:
+        if scheduler:
+            from matc.build.distributed import run_distributed
+            run_distributed(targets, root, scheduler, made)
+        else:
+            run_local(targets, root, jobs or os.cpu_count() or 1, made)
+    finally:
+        record.save()       # also when interrupted: what finished is recorded, nothing else

@@ -1,0 +1,116 @@
+"""The build record: one JSON file beside the outputs that says, for every
+output, what made it (the settings, matc's version, the equivalent
+``matc bake`` command) and the content hash of every file it read (its
+source, every file that imports, bitmaps, the scene, environment images).
+
+A target is up to date when its output exists, its record entry has the
+same settings and matc version, and every file the entry lists still has
+the recorded hash (a missing file never does).  Imports are learnt while
+baking, as make learns them from a depfile: an edit to an imported file, a
+new import, or a deleted one all change some recorded hash.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional
+
+from matc import __version__
+from matc.build.manifest import Target
+
+FORMAT = 1
+MISSING = "missing"
+
+
+def file_hash(path: str, cache: Optional[dict] = None) -> str:
+    """sha256 of a regular file's content, or MISSING (also for non-files)."""
+    if cache is not None and path in cache:
+        return cache[path]
+    from matc.system.inputs import ReadError, read_file
+    try:
+        h = hashlib.sha256(read_file(path, 1 << 40)).hexdigest()
+    except (ReadError, OSError, ValueError):
+        h = MISSING
+    if cache is not None:
+        cache[path] = h
+    return h
+
+
+def settings_key(target: Target) -> str:
+    """What, besides its inputs, decides a target's bytes."""
+    blob = json.dumps({"matc": __version__, "settings": target.settings}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def bake_command(target: Target) -> str:
+    """The ``matc bake`` command that writes the same file (for people)."""
+    o = dict(target.options)
+    parts = ["matc", "bake", target.source, "-o", target.out, "--output", target.map,
+             "--size", f"{target.width}x{target.height}"]
+    if target.material:
+        parts += ["--material", target.material]
+    for name in ("samples", "precision", "format", "engine", "side", "scene", "environment", "time",
+                 "alternative"):
+        if o.get(name) is not None:
+            parts += [f"--{name}", str(o[name])]
+    for name, flag in (("layers", "--layer"), ("bitmaps", "--bitmap"), ("lights", "--light")):
+        for v in o.get(name, ()):
+            parts += [flag, v]
+    if o.get("shrink_constant"):
+        parts.append("--shrink-constant")
+    return " ".join(_quote(p) for p in parts)
+
+
+def _quote(s: str) -> str:
+    import shlex
+    return shlex.quote(s)
+
+
+@dataclass
+class Record:
+    path: str                       # the record file
+    entries: dict                   # output (relative to the root) -> entry
+
+    @classmethod
+    def load(cls, path: str) -> "Record":
+        """The record at ``path``; an absent or unreadable one is empty (every target stale)."""
+        try:
+            data = json.loads(Path(path).read_text("utf-8"))
+            if data.get("format") == FORMAT and isinstance(data.get("outputs"), dict):
+                return cls(path, data["outputs"])
+        except (OSError, ValueError, AttributeError):
+            pass
+        return cls(path, {})
+
+    def stale(self, target: Target, root: str, hashes: dict) -> Optional[str]:
+        """Why ``target`` must be remade, or None when it is up to date."""
+        entry = self.entries.get(target.out)
+        if entry is None:
+            return "never built"
+        if not os.path.isfile(os.path.join(root, target.out)):
+            return "its output is missing"
+        if entry.get("key") != settings_key(target):
+            return "its settings or matc's version changed"
+        for rel, h in sorted(entry.get("inputs", {}).items()):
+            if file_hash(os.path.join(root, rel), hashes) != h:
+                return f"{rel} changed" if h != MISSING else f"{rel} appeared"
+        return None
+
+    def update(self, target: Target, inputs: dict, root: str) -> None:
+        """Remember that ``target`` was made from ``inputs`` (relative path -> hash)."""
+        self.entries[target.out] = {"key": settings_key(target), "matc": __version__,
+                                    "command": bake_command(target), "settings": target.settings,
+                                    "inputs": dict(sorted(inputs.items()))}
+
+    def forget(self, target: Target) -> None:
+        self.entries.pop(target.out, None)
+
+    def save(self) -> None:
+        """Atomically: a build stopped at any moment leaves the old record or the new one."""
+        from matc.system.atomic import write_atomic
+        Path(self.path).parent.mkdir(parents=True, exist_ok=True)
+        body = {"format": FORMAT, "matc": __version__, "outputs": dict(sorted(self.entries.items()))}
+        write_atomic(self.path, (json.dumps(body, indent=1, sort_keys=True) + "\n").encode())
