@@ -24,7 +24,7 @@ def test_ci_runs_the_second_command_as_written():
     assert COMMANDS[1] in run
     assert COMMANDS[1].endswith("&& bash .ci/test")
     test = (ROOT / ".ci" / "test").read_text()
-    for step in ("python3 -m venv", "pip install", "-e '.[test]'", "npm install --prefix .ci",
+    for step in ("python3 -m venv", "pip install", "-e '.[test,", "npm install --prefix .ci",
                  "@microsoft/sarif-multitool@", "ruff check", "matc fmt --check stdlib_materials", "pytest"):
         assert step in test, step
 
