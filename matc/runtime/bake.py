@@ -2,8 +2,9 @@
 
 The plane is evaluated in bands of whole pixel rows, each small enough
 (about BAND_POINTS surface points) that memory stays bounded whatever the
-size: a band is evaluated, box-filtered over its samples and written out as
-scanlines before the next one starts, so a 16384 x 16384 bake never holds the
+size: a band is evaluated, box-filtered over its samples and handed to a
+writer thread that encodes it as scanlines while the next bands are evaluated
+(at most two bands wait for it), so a 16384 x 16384 bake never holds the
 image.  Files are written through ``matc.system.atomic``: an interrupted or failed
 bake leaves no partial file (and any earlier file stays as it was).
 
@@ -57,8 +58,12 @@ from matc.runtime.evaluate import evaluate, image_size_problems, plane_points, s
 from matc.ir.fragments import Material
 
 #: Surface points evaluated at once (a band is this many points, at least one row).
-#: Small bands keep numpy's temporaries in cache and out of fresh mmap'ed pages.
-BAND_POINTS = 1 << 15   # measured (2048² marble, 2 threads): 1.6x faster than 1 << 16, 2.6x than 1 << 20
+#: Small bands keep numpy's temporaries in cache and under glibc's mmap threshold
+#: (128 KiB, a float32 array of 1 << 15 points): above it every temporary is a
+#: fresh mapping of zero-filled pages (with that threshold raised, 1 << 15 costs
+#: what 1 << 14 does).  Measured in CPU time (2048 x 1024 marble, 2 threads): 1 << 14
+#: costs 0.82x of 1 << 15 and 0.66x of 1 << 16; 1 << 13 loses to the per-band overhead.
+BAND_POINTS = 1 << 14
 
 FORMATS = ("half", "float")
 PRECISIONS = {"float32": np.float32, "float64": np.float64}
@@ -420,11 +425,62 @@ class _Writer:
             raise write_error(self.path, f"cannot finish the image: {self.out.geterror().strip()}")
 
 
+class _Behind:
+    """A _Writer fed from a thread of its own: bands are handed over in order
+    and written while the engine computes the next ones (the GL engine's
+    dispatch blocks the calling thread, so writing there would leave the
+    write's CPU time serial; OpenImageIO releases the GIL while it encodes).
+    At most ``depth`` bands wait, so memory stays bounded.  The writer's
+    error is raised on the calling thread, at the next band or at finish."""
+
+    def __init__(self, writer: _Writer, depth: int = 2):
+        import queue
+        import threading
+        self.writer = writer
+        self.waiting: queue.Queue = queue.Queue(maxsize=depth)
+        self.error: Optional[BaseException] = None
+        self.dropping = False           # abandoned: take bands off the queue, write none
+        self.thread = threading.Thread(target=self._drain, name="matc-write", daemon=True)
+        self.thread.start()
+
+    def _drain(self):
+        while True:
+            band = self.waiting.get()
+            if band is None:
+                return
+            if self.error is None and not self.dropping:
+                try:
+                    self.writer.write(*band)
+                except BaseException as e:      # handed to the calling thread
+                    self.error = e
+
+    def _raise(self):
+        if self.error is not None:
+            raise self.error
+
+    def write(self, y0: int, y1: int, px: np.ndarray):
+        self._raise()
+        self.waiting.put((y0, y1, px))
+
+    def finish(self):
+        """Wait until every band is written; raise the writer's error."""
+        self.waiting.put(None)
+        self.thread.join()
+        self._raise()
+
+    def abandon(self):
+        """Stop writing (the file is discarded) and wait for the thread."""
+        self.dropping = True
+        self.waiting.put(None)
+        self.thread.join()
+
+
 def bake_to_file(material: Material, settings: BakeSettings, path: str, context: Optional[BakeContext] = None,
                  *, source_sha256: Optional[str] = None, progress: Optional[Callable[[int, int], None]] = None,
                  band_points: Optional[int] = None) -> BakeResult:
     """Bake to ``path`` (.exr or .png), atomically.  ``progress(rows_done,
-    rows_total)`` is called after each band.  With ``settings.shrink_constant``
+    rows_total)`` is called, on the calling thread, after each band is
+    evaluated (its write may still be under way).  With ``settings.shrink_constant``
     a bake whose pixels are all equal is written as 1 x 1."""
     context = context or BakeContext()
     check_settings(settings)
@@ -442,15 +498,16 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
     try:
         with atomic_path(path) as tmp:
             w = _Writer(tmp, path, kind, settings, settings.width, settings.height, meta)
+            behind = _Behind(w)
             try:
-                # Written here, on the calling thread, while the numpy engine's workers
-                # evaluate the next bands.
                 for y0, y1, px in bake_bands(material, settings, context, band_points=band_points, started=eng):
                     const.add(px)
-                    w.write(y0, y1, px)
+                    behind.write(y0, y1, px)
                     if progress is not None:
                         progress(y1, settings.height)
+                behind.finish()
             except BaseException:
+                behind.abandon()
                 w.out.close()       # the file is discarded; its own errors do not matter
                 raise
             w.close()

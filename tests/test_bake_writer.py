@@ -1,0 +1,98 @@
+"""A bake file is written on a thread of its own while the next bands are
+evaluated: the bytes are those of a serial write, the writer's errors reach
+the caller, and an interrupted bake leaves neither a file nor the thread."""
+from __future__ import annotations
+
+import os
+import threading
+
+import pytest
+
+from matc.diagnostics import MatcError
+from matc.frontend.loader import load_source
+from matc.runtime import bake
+from matc.runtime.bake import BakeSettings, bake_array, bake_to_file, metadata
+from matc.runtime.context import BakeContext
+
+SOURCE = '''material m {
+    n = noise(perlin, geometry("map_u", "map_v", "") * 8)
+    c = ramp(n, channel: red, mode: smooth) { 0.0: rgb(0.1, 0.1, 0.12)  1.0: rgb(1, 0.5, 0.25) }
+    output color(front: c * light(direct_and_ambient))
+}
+'''
+
+
+def material():
+    r = load_source(SOURCE, "m.mat")
+    assert not r.diagnostics
+    return r.materials[0]
+
+
+def writer_threads():
+    return [t for t in threading.enumerate() if t.name == "matc-write"]
+
+
+def serial_file(path, m, settings, kind, engine):
+    """The file as one thread writes it: all the pixels, then the write."""
+    px = bake_array(m, settings)
+    meta = metadata(m, settings, BakeContext(), None, engine)
+    w = bake._Writer(str(path), str(path), kind, settings, settings.width, settings.height, meta)
+    for y0 in range(0, settings.height, 3):
+        w.write(y0, min(settings.height, y0 + 3), px[y0:y0 + 3])
+    w.close()
+    return path.read_bytes()
+
+
+@pytest.mark.parametrize("ext", ["exr", "png"])
+def test_the_file_holds_the_bytes_of_a_serial_write(tmp_path, ext):
+    m = material()
+    s = BakeSettings(width=40, height=30, engine="numpy")
+    out = tmp_path / f"behind.{ext}"
+    r = bake_to_file(m, s, str(out), band_points=40 * 2)        # 15 bands of 2 rows through the queue
+    assert out.read_bytes() == serial_file(tmp_path / f"serial.{ext}", m, s, ext, r.engine)
+    assert writer_threads() == []
+
+
+def test_a_write_error_on_the_writer_thread_reaches_the_caller(tmp_path, monkeypatch):
+    real = bake._Writer.write
+    on = []
+
+    def failing(self, y0, y1, px):
+        on.append(threading.current_thread().name)
+        if y0 >= 4:
+            raise MatcError([bake.diag("E900", "no space left on the device")])
+        real(self, y0, y1, px)
+
+    monkeypatch.setattr(bake._Writer, "write", failing)
+    with pytest.raises(MatcError) as e:
+        bake_to_file(material(), BakeSettings(width=8, height=16), str(tmp_path / "m.exr"), band_points=8)
+    assert e.value.diagnostics[0].message == "no space left on the device"
+    assert set(on) == {"matc-write"}
+    assert os.listdir(tmp_path) == [] and writer_threads() == []
+
+
+def test_an_interrupted_bake_stops_the_writer_and_leaves_no_file(tmp_path):
+    calls = []
+
+    def interrupted(m, settings, context, rows):
+        calls.append(rows)
+        if len(calls) == 5:
+            raise KeyboardInterrupt
+        return bake.numpy_engine(m, settings, context, rows)
+
+    bake.ENGINES["interrupted"] = interrupted
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            bake_to_file(material(), BakeSettings(width=8, height=16, engine="interrupted"),
+                         str(tmp_path / "m.png"), band_points=8)
+    finally:
+        del bake.ENGINES["interrupted"]
+    assert os.listdir(tmp_path) == [] and writer_threads() == []
+
+
+def test_progress_is_told_on_the_calling_thread_after_each_band(tmp_path):
+    seen = []
+    bake_to_file(material(), BakeSettings(width=8, height=10), str(tmp_path / "m.exr"), band_points=8 * 4,
+                 progress=lambda done, total: seen.append((done, total, threading.current_thread().name)))
+    me = threading.current_thread().name
+    assert seen == [(4, 10, me), (8, 10, me), (10, 10, me)]
