@@ -58,11 +58,10 @@ from matc.runtime.evaluate import evaluate, image_size_problems, plane_points, s
 from matc.ir.fragments import Material
 
 #: Surface points evaluated at once (a band is this many points, at least one row).
-#: Small bands keep numpy's temporaries in cache and under glibc's mmap threshold
-#: (128 KiB, a float32 array of 1 << 15 points): above it every temporary is a
-#: fresh mapping of zero-filled pages (with that threshold raised, 1 << 15 costs
-#: what 1 << 14 does).  Measured in CPU time (2048 x 1024 marble, 2 threads): 1 << 14
-#: costs 0.82x of 1 << 15 and 0.66x of 1 << 16; 1 << 13 loses to the per-band overhead.
+#: Small bands keep numpy's temporaries (dozens of live arrays inside the noise)
+#: in the core's cache.  Measured in CPU time, interleaved, 2048-wide marble on
+#: this 2-core machine: 1 << 14 costs 0.65x of 1 << 15 on one thread and 0.72x on
+#: two; 1 << 13 and below lose to the per-band overhead of the graph walk.
 BAND_POINTS = 1 << 14
 
 FORMATS = ("half", "float")
@@ -107,13 +106,37 @@ class BakeResult:
 # --------------------------------------------------------------------------- engines
 
 
+def _tile(points: dict, start: int, end: int, n: int) -> dict:
+    """Points ``start``..``end`` of ``n``: per-point arrays sliced (views),
+    values shared by every point (a flat plane's normal) kept."""
+    def cut(v):
+        if isinstance(v, tuple):
+            return tuple(cut(c) for c in v)
+        return v[start:end] if isinstance(v, np.ndarray) and v.ndim >= 1 and len(v) == n else v
+    return {k: cut(v) for k, v in points.items()}
+
+
 def numpy_engine(material: Material, settings: BakeSettings, context: BakeContext,
                  rows: tuple[int, int]) -> np.ndarray:
-    """The numpy evaluator over pixel rows ``rows``, box-filtered over the samples."""
+    """The numpy evaluator over pixel rows ``rows``, box-filtered over the
+    samples.  A band holds at least a row, which can be far more than
+    BAND_POINTS points (width x samples): it is evaluated in tiles of
+    BAND_POINTS points, each on its own, so the same pixels come out."""
     pts = plane_points(settings.width, settings.height, context=context, samples=settings.samples,
                        rows=rows, side=settings.side, dtype=settings.dtype)
-    vals = evaluate(material, settings.output, settings.side, points=pts, context=context,
-                    dtype=settings.dtype)
+    total = len(pts["u"])
+
+    def values(points):
+        return evaluate(material, settings.output, settings.side, points=points, context=context,
+                        dtype=settings.dtype)
+
+    if total <= BAND_POINTS:
+        vals = values(pts)
+    else:
+        vals = np.empty((total, 3), dtype=settings.dtype)
+        for start in range(0, total, BAND_POINTS):
+            end = min(total, start + BAND_POINTS)
+            vals[start:end] = values(_tile(pts, start, end, total))
     n = rows[1] - rows[0]
     if settings.samples == 1:
         return vals.reshape(n, settings.width, 3)
