@@ -67,17 +67,21 @@ def main() -> int:
     bake_array(m, BakeSettings(width=64, height=64), ctx)
 
     times: dict[str, list[float]] = {}
+    cpus: dict[str, list[float]] = {}       # CPU seconds of each run, this process's and its children's
 
     def timed(label, fn):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), _cpu()
         out = fn()
         times.setdefault(label, []).append(time.perf_counter() - t)
+        cpus.setdefault(label, []).append(_cpu() - c)
         return out
 
     def bare():
         tm = Timings()
+        c = _cpu()
         img = bake_image_gl(m, width=n, height=n, context=ctx, timings=tm)
         times.setdefault("bare GL dispatch + read-back", []).append(tm.run_s)
+        cpus.setdefault("bare GL dispatch + read-back", []).append(_cpu() - c)
         return img
 
     with tempfile.TemporaryDirectory() as d:
@@ -107,8 +111,9 @@ def main() -> int:
                 w.close()
             timed("EXR write alone (half, zip)", write_only)
     best = {k: min(v) for k, v in times.items()}
+    cpu = {k: cpus[k][times[k].index(v)] for k, v in best.items()}     # of the best run
     for k, v in best.items():
-        print(f"{k:34s} {v:8.3f} s   (runs: {', '.join(f'{x:.3f}' for x in times[k])})")
+        print(f"{k:34s} {v:8.3f} s  cpu {cpu[k]:7.3f} s   (runs: {', '.join(f'{x:.3f}' for x in times[k])})")
     with np.errstate(all="ignore"):
         same = np.array_equal(ref.view(np.uint32), gl.view(np.uint32)) and \
             np.array_equal(ref.view(np.uint32), num.view(np.uint32))
@@ -121,11 +126,25 @@ def main() -> int:
     print(f"ratio numpy / gl engine                    "
           f"{best['numpy evaluator'] / best['gl engine (compute, bands)']:6.2f}   (target <= 1.5)")
     print(f"ratio numpy / bare GL                      {best['numpy evaluator'] / bare_s:6.2f}")
+    print(f"cpu ratio numpy / gl engine                "
+          f"{cpu['numpy evaluator'] / cpu['gl engine (compute, bands)']:6.2f}   (load-proof-ish: both use every core)")
     for eng in ("auto", "numpy"):
         r = best[f"bake_to_file {eng} {2 * n}"] / best[f"bake_to_file {eng} {n}"] / 4
         print(f"scaling {eng:5s} {2 * n}^2 / {n}^2 / 4            {r:6.2f}   (1 is linear)")
     print(f"load average {os.getloadavg()[0]:.2f} at the end")
     return 0
+
+
+def _cpu() -> float:
+    """CPU seconds so far of this process (GL driver threads included) and of
+    its waited-for children (the fresh `matc bake` runs; not counted where
+    there is no ``resource`` module)."""
+    try:
+        import resource
+    except ImportError:
+        return time.process_time()
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def _quietly(fn, argv):
