@@ -20,9 +20,9 @@ attributes: ``start(material, settings, context)`` returns the function of
 optional ``close()``; ``band_points``, the band size it prefers;
 ``unusable(settings)``, why it cannot bake ``settings`` here (None: it can).
 "numpy" is :func:`numpy_engine`, the reference.  A plug-in registers itself
-from its own module ``matc.engine_<name>`` (see matc.runtime.engines), which
+from its own module ``matc.runtime.engine_<name>`` (see matc.runtime.engines), which
 :func:`get_engine` imports on demand (so ``--engine gl`` loads
-``matc/engine_gl.py``).  ``auto`` picks one (:func:`resolve_engine`): the
+``matc/runtime/engine_gl.py``).  ``auto`` picks one (:func:`resolve_engine`): the
 first of engines.AUTO_ORDER that can bake the settings, so gl where a GL
 driver answers and the bake is float32, numpy otherwise.
 

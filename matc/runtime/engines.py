@@ -2,7 +2,7 @@
 included), so that ``matc bake --help`` and its errors can list them.
 
 * ``numpy``: the reference evaluator (matc.runtime.evaluate), always present.
-* a plug-in: a module ``matc/engine_<name>.py`` that defines ``installed()``
+* a plug-in: a module ``matc/runtime/engine_<name>.py`` that defines ``installed()``
   (are its requirements importable? cheap, silent) and ``register(engines)``
   (put the engine function into matc.runtime.bake.ENGINES); ``gl`` is one.
 * ``auto``: not an engine but a rule, the first of AUTO_ORDER that is
