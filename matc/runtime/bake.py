@@ -59,9 +59,10 @@ from matc.ir.fragments import Material
 
 #: Surface points evaluated at once (a band is this many points, at least one row).
 #: Small bands keep numpy's temporaries (dozens of live arrays inside the noise)
-#: in the core's cache.  Measured in CPU time, interleaved, 2048-wide marble on
-#: this 2-core machine: 1 << 14 costs 0.65x of 1 << 15 on one thread and 0.72x on
-#: two; 1 << 13 and below lose to the per-band overhead of the graph walk.
+#: in the core's cache.  Measured in CPU time on this 2-core machine, short runs
+#: interleaved (2048 x 256 marble): 1 << 14 costs 0.65x of 1 << 15 on one thread
+#: and 0.72x on two; whole 2048² bakes under a load of 10 came out even.  1 << 13
+#: and below lose to the per-call overhead of the evaluator (0.6 ms a call).
 BAND_POINTS = 1 << 14
 
 FORMATS = ("half", "float")
