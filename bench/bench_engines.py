@@ -12,12 +12,16 @@ so that load from other processes falls on all of them alike:
 * numpy: bake.bake_array with the numpy evaluator (its worker threads);
 * matc bake: the whole command with its default engine (auto), a half EXR,
   in a fresh interpreter (python start, imports, compile, GLSL, shader
-  compile, bake, write) and in-process (cli main, the interpreter warm);
+  compile, bake, write) and in-process (cli main, the interpreter warm).
+  The fresh interpreter runs twice: as the environment says (where
+  $PYTHONDONTWRITEBYTECODE is set, it compiles matc's sources every time) and
+  with its bytecode cached (in a temporary $PYTHONPYCACHEPREFIX, warmed
+  before the runs), as an installed matc runs;
 * the same two bakes (bake_to_file, auto and numpy) at twice the side, to
   show how the time scales with the pixels (4x);
 * the EXR write alone (the bake's pixels, half, zip).
 
-And the ratios the issue sets targets for: matc bake / bare GL (<= 1.5),
+And the ratios the issue sets targets for: matc bake (bytecode cached) / bare GL (<= 1.5),
 numpy / gl (<= 1.5), and time(2 x side) / time(side) / 4 (1 is linear).
 """
 from __future__ import annotations
@@ -63,22 +67,29 @@ def main() -> int:
     bake_array(m, BakeSettings(width=64, height=64), ctx)
 
     times: dict[str, list[float]] = {}
+    cpus: dict[str, list[float]] = {}       # CPU seconds of each run, this process's and its children's
 
     def timed(label, fn):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), _cpu()
         out = fn()
         times.setdefault(label, []).append(time.perf_counter() - t)
+        cpus.setdefault(label, []).append(_cpu() - c)
         return out
 
     def bare():
         tm = Timings()
+        c = _cpu()
         img = bake_image_gl(m, width=n, height=n, context=ctx, timings=tm)
         times.setdefault("bare GL dispatch + read-back", []).append(tm.run_s)
+        cpus.setdefault("bare GL dispatch + read-back", []).append(_cpu() - c)
         return img
 
     with tempfile.TemporaryDirectory() as d:
         out = os.path.join(d, "m.exr")
         cmd = ["bake", args.material, "--size", str(n), "-q", "-o", out]
+        cached = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+        cached["PYTHONPYCACHEPREFIX"] = os.path.join(d, "pycache")
+        subprocess.run([sys.executable, "-m", "matc", *cmd], check=True, cwd=str(ROOT), env=cached)
         for _ in range(args.repeat):
             ref = bare()
             gl = timed("gl engine (compute, bands)", lambda: bake_array(m, s.__class__(**{**s.to_json(),
@@ -86,6 +97,8 @@ def main() -> int:
             num = timed("numpy evaluator", lambda: bake_array(m, s, ctx))
             timed("matc bake, fresh python", lambda: subprocess.run([sys.executable, "-m", "matc", *cmd],
                                                                     check=True, cwd=str(ROOT)))
+            timed("matc bake, fresh, bytecode cached", lambda: subprocess.run(
+                [sys.executable, "-m", "matc", *cmd], check=True, cwd=str(ROOT), env=cached))
             timed("matc bake, in-process", lambda: _quietly(cli_main, cmd))
             for side in (n, 2 * n):
                 for eng in ("auto", "numpy"):
@@ -98,23 +111,40 @@ def main() -> int:
                 w.close()
             timed("EXR write alone (half, zip)", write_only)
     best = {k: min(v) for k, v in times.items()}
+    cpu = {k: cpus[k][times[k].index(v)] for k, v in best.items()}     # of the best run
     for k, v in best.items():
-        print(f"{k:34s} {v:8.3f} s   (runs: {', '.join(f'{x:.3f}' for x in times[k])})")
+        print(f"{k:34s} {v:8.3f} s  cpu {cpu[k]:7.3f} s   (runs: {', '.join(f'{x:.3f}' for x in times[k])})")
     with np.errstate(all="ignore"):
         same = np.array_equal(ref.view(np.uint32), gl.view(np.uint32)) and \
             np.array_equal(ref.view(np.uint32), num.view(np.uint32))
     bare_s = best["bare GL dispatch + read-back"]
     print(f"pixels of bare GL, gl engine and numpy bit for bit equal: {same}")
-    print(f"ratio matc bake (fresh python) / bare GL   {best['matc bake, fresh python'] / bare_s:6.2f}   (target <= 1.5)")
+    print(f"ratio matc bake (fresh, bytecode cached) / bare GL  "
+          f"{best['matc bake, fresh, bytecode cached'] / bare_s:6.2f}   (target <= 1.5)")
+    print(f"ratio matc bake (fresh python) / bare GL   {best['matc bake, fresh python'] / bare_s:6.2f}")
     print(f"ratio matc bake (in-process) / bare GL     {best['matc bake, in-process'] / bare_s:6.2f}")
     print(f"ratio numpy / gl engine                    "
           f"{best['numpy evaluator'] / best['gl engine (compute, bands)']:6.2f}   (target <= 1.5)")
     print(f"ratio numpy / bare GL                      {best['numpy evaluator'] / bare_s:6.2f}")
+    print(f"cpu ratio numpy / gl engine                "
+          f"{cpu['numpy evaluator'] / cpu['gl engine (compute, bands)']:6.2f}   (load-proof-ish: both use every core)")
     for eng in ("auto", "numpy"):
         r = best[f"bake_to_file {eng} {2 * n}"] / best[f"bake_to_file {eng} {n}"] / 4
         print(f"scaling {eng:5s} {2 * n}^2 / {n}^2 / 4            {r:6.2f}   (1 is linear)")
     print(f"load average {os.getloadavg()[0]:.2f} at the end")
     return 0
+
+
+def _cpu() -> float:
+    """CPU seconds so far of this process (GL driver threads included) and of
+    its waited-for children (the fresh `matc bake` runs; not counted where
+    there is no ``resource`` module)."""
+    try:
+        import resource
+    except ImportError:
+        return time.process_time()
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def _quietly(fn, argv):

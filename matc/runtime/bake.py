@@ -2,8 +2,9 @@
 
 The plane is evaluated in bands of whole pixel rows, each small enough
 (about BAND_POINTS surface points) that memory stays bounded whatever the
-size: a band is evaluated, box-filtered over its samples and written out as
-scanlines before the next one starts, so a 16384 x 16384 bake never holds the
+size: a band is evaluated, box-filtered over its samples and handed to a
+writer thread that encodes it as scanlines while the next bands are evaluated
+(at most two bands wait for it), so a 16384 x 16384 bake never holds the
 image.  Files are written through ``matc.system.atomic``: an interrupted or failed
 bake leaves no partial file (and any earlier file stays as it was).
 
@@ -19,9 +20,9 @@ attributes: ``start(material, settings, context)`` returns the function of
 optional ``close()``; ``band_points``, the band size it prefers;
 ``unusable(settings)``, why it cannot bake ``settings`` here (None: it can).
 "numpy" is :func:`numpy_engine`, the reference.  A plug-in registers itself
-from its own module ``matc.engine_<name>`` (see matc.runtime.engines), which
+from its own module ``matc.runtime.engine_<name>`` (see matc.runtime.engines), which
 :func:`get_engine` imports on demand (so ``--engine gl`` loads
-``matc/engine_gl.py``).  ``auto`` picks one (:func:`resolve_engine`): the
+``matc/runtime/engine_gl.py``).  ``auto`` picks one (:func:`resolve_engine`): the
 first of engines.AUTO_ORDER that can bake the settings, so gl where a GL
 driver answers and the bake is float32, numpy otherwise.
 
@@ -57,8 +58,12 @@ from matc.runtime.evaluate import evaluate, image_size_problems, plane_points, s
 from matc.ir.fragments import Material
 
 #: Surface points evaluated at once (a band is this many points, at least one row).
-#: Small bands keep numpy's temporaries in cache and out of fresh mmap'ed pages.
-BAND_POINTS = 1 << 15   # measured (2048² marble, 2 threads): 1.6x faster than 1 << 16, 2.6x than 1 << 20
+#: Small bands keep numpy's temporaries (dozens of live arrays inside the noise)
+#: in the core's cache.  Measured in CPU time on this 2-core machine, short runs
+#: interleaved (2048 x 256 marble): 1 << 14 costs 0.65x of 1 << 15 on one thread
+#: and 0.72x on two; whole 2048² bakes under a load of 10 came out even.  1 << 13
+#: and below lose to the per-call overhead of the evaluator (0.6 ms a call).
+BAND_POINTS = 1 << 14
 
 FORMATS = ("half", "float")
 PRECISIONS = {"float32": np.float32, "float64": np.float64}
@@ -102,13 +107,37 @@ class BakeResult:
 # --------------------------------------------------------------------------- engines
 
 
+def _tile(points: dict, start: int, end: int, n: int) -> dict:
+    """Points ``start``..``end`` of ``n``: per-point arrays sliced (views),
+    values shared by every point (a flat plane's normal) kept."""
+    def cut(v):
+        if isinstance(v, tuple):
+            return tuple(cut(c) for c in v)
+        return v[start:end] if isinstance(v, np.ndarray) and v.ndim >= 1 and len(v) == n else v
+    return {k: cut(v) for k, v in points.items()}
+
+
 def numpy_engine(material: Material, settings: BakeSettings, context: BakeContext,
                  rows: tuple[int, int]) -> np.ndarray:
-    """The numpy evaluator over pixel rows ``rows``, box-filtered over the samples."""
+    """The numpy evaluator over pixel rows ``rows``, box-filtered over the
+    samples.  A band holds at least a row, which can be far more than
+    BAND_POINTS points (width x samples): it is evaluated in tiles of
+    BAND_POINTS points, each on its own, so the same pixels come out."""
     pts = plane_points(settings.width, settings.height, context=context, samples=settings.samples,
                        rows=rows, side=settings.side, dtype=settings.dtype)
-    vals = evaluate(material, settings.output, settings.side, points=pts, context=context,
-                    dtype=settings.dtype)
+    total = len(pts["u"])
+
+    def values(points):
+        return evaluate(material, settings.output, settings.side, points=points, context=context,
+                        dtype=settings.dtype)
+
+    if total <= BAND_POINTS:
+        vals = values(pts)
+    else:
+        vals = np.empty((total, 3), dtype=settings.dtype)
+        for start in range(0, total, BAND_POINTS):
+            end = min(total, start + BAND_POINTS)
+            vals[start:end] = values(_tile(pts, start, end, total))
     n = rows[1] - rows[0]
     if settings.samples == 1:
         return vals.reshape(n, settings.width, 3)
@@ -420,11 +449,62 @@ class _Writer:
             raise write_error(self.path, f"cannot finish the image: {self.out.geterror().strip()}")
 
 
+class _Behind:
+    """A _Writer fed from a thread of its own: bands are handed over in order
+    and written while the engine computes the next ones (the GL engine's
+    dispatch blocks the calling thread, so writing there would leave the
+    write's CPU time serial; OpenImageIO releases the GIL while it encodes).
+    At most ``depth`` bands wait, so memory stays bounded.  The writer's
+    error is raised on the calling thread, at the next band or at finish."""
+
+    def __init__(self, writer: _Writer, depth: int = 2):
+        import queue
+        import threading
+        self.writer = writer
+        self.waiting: queue.Queue = queue.Queue(maxsize=depth)
+        self.error: Optional[BaseException] = None
+        self.dropping = False           # abandoned: take bands off the queue, write none
+        self.thread = threading.Thread(target=self._drain, name="matc-write", daemon=True)
+        self.thread.start()
+
+    def _drain(self):
+        while True:
+            band = self.waiting.get()
+            if band is None:
+                return
+            if self.error is None and not self.dropping:
+                try:
+                    self.writer.write(*band)
+                except BaseException as e:      # handed to the calling thread
+                    self.error = e
+
+    def _raise(self):
+        if self.error is not None:
+            raise self.error
+
+    def write(self, y0: int, y1: int, px: np.ndarray):
+        self._raise()
+        self.waiting.put((y0, y1, px))
+
+    def finish(self):
+        """Wait until every band is written; raise the writer's error."""
+        self.waiting.put(None)
+        self.thread.join()
+        self._raise()
+
+    def abandon(self):
+        """Stop writing (the file is discarded) and wait for the thread."""
+        self.dropping = True
+        self.waiting.put(None)
+        self.thread.join()
+
+
 def bake_to_file(material: Material, settings: BakeSettings, path: str, context: Optional[BakeContext] = None,
                  *, source_sha256: Optional[str] = None, progress: Optional[Callable[[int, int], None]] = None,
                  band_points: Optional[int] = None, bands: Optional[tuple] = None) -> BakeResult:
     """Bake to ``path`` (.exr or .png), atomically.  ``progress(rows_done,
-    rows_total)`` is called after each band.  With ``settings.shrink_constant``
+    rows_total)`` is called, on the calling thread, after each band is
+    evaluated (its write may still be under way).  With ``settings.shrink_constant``
     a bake whose pixels are all equal is written as 1 x 1.  ``bands``: (the
     engine's name, its description, the bands top to bottom as bake_bands
     yields them) computed elsewhere (matc build on a cluster) to write here."""
@@ -450,15 +530,16 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
     try:
         with atomic_path(path) as tmp:
             w = _Writer(tmp, path, kind, settings, settings.width, settings.height, meta)
+            behind = _Behind(w)
             try:
-                # Written here, on the calling thread, while the numpy engine's workers
-                # evaluate the next bands.
                 for y0, y1, px in computed:
                     const.add(px)
-                    w.write(y0, y1, px)
+                    behind.write(y0, y1, px)
                     if progress is not None:
                         progress(y1, settings.height)
+                behind.finish()
             except BaseException:
+                behind.abandon()
                 w.out.close()       # the file is discarded; its own errors do not matter
                 raise
             w.close()
