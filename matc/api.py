@@ -106,15 +106,38 @@ def _glsl(program, version, form, output, side, materials, scene, interface):
 
 @dataclass
 class Linted(Outcome):
-    """Every diagnostic of the inputs, sorted; ``exit_status(fail_on=...)``
-    takes lint's --fail-on as a Severity (None: never)."""
+    """Every diagnostic of the inputs that their configuration shows, sorted.
+    ``exit_status()`` is 1 when one reaches its file's fail-on (the
+    configuration's, or ``fail_on``'s); ``exit_status(fail_on=...)`` takes
+    one Severity for all (None: never)."""
     diagnostics: list = field(default_factory=list)
+    failing: bool = False
+    files: int = 0                  # how many inputs were read (a directory's files counted)
+
+    def exit_status(self, **rule) -> int:
+        if rule:
+            return exit_status(self.diagnostics, **rule)
+        return exit_status(self.diagnostics, fail_on=None, findings=self.failing)
 
 
-def lint(sources, *, input_format: Optional[str] = None, scene=None) -> Linted:
-    """Every diagnostic for ``sources``: errors, then what is legal but
-    suspicious (after ``scene``, a scene file, as for compile)."""
-    return Linted(lint_paths(_sources(sources), kind=input_format, scene=scene))
+def lint(sources, *, input_format: Optional[str] = None, scene=None, select: Optional[Sequence[str]] = None,
+         ignore: Sequence[str] = (), fail_on: Optional[str] = None, exclude: Sequence[str] = (),
+         config: Optional[str] = None, isolated: bool = False, cache: bool = False) -> Linted:
+    """Every diagnostic for ``sources`` (a directory: the files below it):
+    errors, then what is legal but suspicious (after ``scene``, a scene
+    file, as for compile), less what inline suppressions and each file's
+    configuration hide (matc-lint(1), CONFIGURATION).  The keywords are
+    matc lint's options of the same names (``isolated``: read no
+    configuration file; ``cache``: keep findings in .matc_cache, as the
+    command does unless --no-cache)."""
+    from matc.config import Overrides
+    overrides = Overrides(config=config, isolated=isolated, select=tuple(select) if select is not None else None,
+                          ignore=tuple(ignore), fail_on=fail_on, exclude=tuple(exclude))
+    try:
+        res = lint_paths(_sources(sources), kind=input_format, scene=scene, overrides=overrides, cache=cache)
+    except MatcError as e:          # a broken configuration file (E902)
+        return Linted(list(e.diagnostics))
+    return Linted(res.diagnostics, res.failing, res.files)
 
 
 @dataclass

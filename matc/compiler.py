@@ -105,15 +105,26 @@ def compile_paths(paths: Sequence[str], *, optimise: bool = True, emit_ir: bool 
     return run_deep(_compile, list(paths), optimise, emit_ir, kind, materials, scene)
 
 
-def _lint(paths, kind, scene=None) -> list[Diagnostic]:
+@dataclass(frozen=True)
+class _Job:
+    """One input to lint: what read_input takes, its bytes when already read."""
+    path: object                        # a path, "-" or a Source
+    data: Optional[bytes]
+    import_path: tuple = ()
+
+
+def _lint(jobs, kind, scene=None) -> tuple[list, list]:
+    """(the scene's diagnostics, each job's diagnostics before suppressions
+    and settings)."""
     from matc.passes import run_pipeline
     from matc.passes.lint import lint_material
 
-    diags: list[Diagnostic] = []
-    scene = _scene(scene, diags)
-    for p in paths:
-        inp = read_input(p, kind)
-        diags += inp.diagnostics
+    common: list[Diagnostic] = []
+    scene = _scene(scene, common)
+    out = []
+    for j in jobs:
+        inp = read_input(j.path, kind, j.data, j.import_path)
+        diags = list(inp.diagnostics)
         for m in inp.materials:
             m = _apply_scene(m, scene, diags)
             _, pd = run_pipeline(m, optimise=False)
@@ -121,7 +132,8 @@ def _lint(paths, kind, scene=None) -> list[Diagnostic]:
             # Suspicions about a graph that is already wrong are noise.
             if not has_errors(pd) and not has_errors(_within(inp.diagnostics, m)):
                 diags += lint_material(m)
-    return _sorted(dedupe(diags))
+        out.append(dedupe(diags))
+    return common, out
 
 
 def _within(diags, m: Material):
@@ -132,16 +144,15 @@ def _within(diags, m: Material):
             (s.line, s.col) <= (d.span.line, d.span.col) <= (s.end_line or 10**9, s.end_col or 10**9))]
 
 
-
 PARALLEL_LINT_MIN_FILES = 32   # below this, forking costs more than it saves
 
 
 def _lint_chunk(args):
-    paths, kind, scene = args
-    return run_deep(_lint, list(paths), kind, scene)
+    jobs, kind, scene = args
+    return run_deep(_lint, list(jobs), kind, scene)
 
 
-def _lint_parallel(paths, kind, scene, workers) -> Optional[list[Diagnostic]]:
+def _lint_parallel(jobs, kind, scene, workers) -> Optional[tuple[list, list]]:
     """Lint many files on several cores (fork: the workers inherit the built
     parser).  None where that cannot be done here."""
     import multiprocessing
@@ -149,26 +160,111 @@ def _lint_parallel(paths, kind, scene, workers) -> Optional[list[Diagnostic]]:
         ctx = multiprocessing.get_context("fork")
     except ValueError:
         return None
-    chunks = [paths[i::workers] for i in range(workers)]
     try:
         with ctx.Pool(workers) as pool:
-            parts = pool.map(_lint_chunk, [(c, kind, scene) for c in chunks])
+            parts = pool.map(_lint_chunk, [(jobs[i::workers], kind, scene) for i in range(workers)])
     except (OSError, RuntimeError):
         return None
-    return _sorted([d for part in parts for d in part])
+    out: list = [None] * len(jobs)
+    for i, (_, got) in enumerate(parts):
+        out[i::workers] = got
+    return parts[0][0], out
 
 
-def lint_paths(paths: Sequence[str], *, kind: Optional[str] = None, scene=None) -> list[Diagnostic]:
-    """Every diagnostic for ``paths``: errors, then what is legal but suspicious
-    (after ``scene``, as for compile_paths, when given).  Many files are linted
-    on every core; the result is the same, in the same order."""
-    paths = list(paths)
+def _lint_jobs(jobs, kind, scene) -> tuple[list, list, bool]:
+    """(_lint's result, whether it ran in other processes)."""
     workers = min(os.cpu_count() or 1, 8)
-    if workers > 1 and len(paths) >= PARALLEL_LINT_MIN_FILES and "-" not in paths:
-        got = _lint_parallel(paths, kind, scene, workers)
+    if workers > 1 and len(jobs) >= PARALLEL_LINT_MIN_FILES and not any(j.path == "-" for j in jobs):
+        got = _lint_parallel(jobs, kind, scene, workers)
         if got is not None:
-            return dedupe(got)
-    return run_deep(_lint, paths, kind, scene)
+            return *got, True
+    return *run_deep(_lint, jobs, kind, scene), False
+
+
+@dataclass
+class LintResult:
+    """Every diagnostic shown, and whether one reaches its file's fail-on."""
+    diagnostics: list
+    failing: bool
+    files: int
+
+
+def _pre_read(p, kind) -> Optional[bytes]:
+    from matc.system.inputs import ReadError, _limit, read_source
+    try:
+        return read_source(p, _limit(kind))
+    except ReadError:
+        return None         # read_input reads it again and says why not
+
+
+def _text_of(name: str, kind: Optional[str], data: Optional[bytes]) -> tuple[Optional[str], Optional[str]]:
+    """(the kind an input is read as, its text when that is matc source or JSON)."""
+    from matc.system.inputs import TEXT_KINDS, sniff
+    if data is None:
+        return kind, None
+    kind = kind or sniff(name, data)
+    if kind not in TEXT_KINDS:
+        return kind, None
+    try:
+        return kind, data.decode("utf-8")
+    except UnicodeDecodeError:
+        return kind, None
+
+
+def lint_paths(paths: Sequence, *, kind: Optional[str] = None, scene=None, overrides=None,
+               cache: bool = False) -> LintResult:
+    """Every diagnostic for ``paths`` (a directory: the files below it, see
+    matc.walk): errors, then what is legal but suspicious (after ``scene``,
+    as for compile_paths, when given), less what inline suppressions
+    (matc.suppress) and each file's configuration (matc.config, with the
+    command line's ``overrides``) hide.  ``cache``: keep and reuse findings
+    in .matc_cache (matc.lint_cache).  Many files are linted on every core;
+    the result is the same, in the same order.  A broken configuration
+    raises MatcError (E902)."""
+    from matc import lint_cache
+    from matc.config import Configs, Overrides, apply_settings
+    from matc.report import remember_source
+    from matc.suppress import apply_suppressions
+    from matc.system.inputs import Source, source_name
+    from matc.walk import expand_inputs
+
+    configs = Configs(overrides or Overrides())
+    paths, diags = expand_inputs(list(paths), configs)
+    cache = cache and scene is None and lint_cache.enabled()
+    jobs, settings, keys, raw = [], [], [], []
+    for p in paths:
+        name = source_name(p)
+        s = configs.for_path(name if not isinstance(p, Source) else "-")
+        data = _pre_read(p, kind)
+        key = None
+        if cache and isinstance(p, (str, os.PathLike)) and name != "<stdin>" and data is not None \
+                and lint_cache.cacheable(data):
+            key = lint_cache.entry_key(name, kind, data, s.import_path)
+        raw.append(lint_cache.load(lint_cache.cache_dir(s.root), key) if key else None)
+        jobs.append(_Job(p, data, s.import_path))
+        settings.append(s)
+        keys.append(key)
+    misses = [i for i, r in enumerate(raw) if r is None]
+    common, got, elsewhere = _lint_jobs([jobs[i] for i in misses], kind, scene)
+    diags += common
+    for i, d in zip(misses, got):
+        raw[i] = d
+        if keys[i]:
+            lint_cache.store(lint_cache.cache_dir(settings[i].root), keys[i], d)
+    failing = False
+    missed = set(misses)
+    for i, (job, s) in enumerate(zip(jobs, settings)):
+        name = source_name(job.path)
+        read_as, text = _text_of(name, kind, job.data)
+        if text is not None:
+            if i not in missed or elsewhere:    # read_input remembered it only on this process's miss
+                remember_source(name, text)
+            if read_as == "mat":
+                raw[i] = apply_suppressions(raw[i], text, name)
+        f = apply_settings(raw[i], name, s)
+        diags += f.diagnostics
+        failing = failing or f.failing
+    return LintResult(_sorted(dedupe(diags)), failing, len(jobs))
 
 
 def emit(program: Program, target: str, *, node_id: int = 0, create_node: bool = False,

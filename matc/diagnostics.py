@@ -116,6 +116,10 @@ CODES: dict[str, Code] = {c.code: c for c in (
     # the command line
     Code("E900", "io-error", _E, "An output file cannot be written.", TROUBLE),
     Code("E901", "usage", _E, "The command line asks for something matc cannot do.", TROUBLE),
+    Code("E902", "bad-config", _E, "A configuration file ([tool.matc] in pyproject.toml, or matc.toml) that is not "
+         "valid TOML, has an unknown key or a value of the wrong kind.", TROUBLE),
+    Code("W990", "unused-suppression", _W, "A '# matc: ignore[...]' comment that hides nothing: no such "
+         "diagnostic on its line, an unknown or error code, or no code named."),
 )}
 
 

@@ -225,7 +225,8 @@ def test_unwritable_directory(tmp_path):
 
 @pytest.mark.parametrize("cmd", ["compile", "lint"])
 def test_missing_file_and_directory_inputs(tmp_path, cmd):
-    for path in (tmp_path / "missing.mat", tmp_path):
+    # lint walks a directory (tests/test_lint_walk.py); compile reads files only
+    for path in (tmp_path / "missing.mat", tmp_path) if cmd == "compile" else (tmp_path / "missing.mat",):
         r = matc(cmd, path)
         assert r.returncode == 2, err(r)
         assert re.search(rf"cannot read {re.escape(str(path))}: .*\[E112\]", err(r) + r.stdout.decode())

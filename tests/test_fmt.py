@@ -167,7 +167,8 @@ def test_cli_in_place_check_diff_and_stdin(tmp_path):
     assert r.returncode == 1 and f"would reformat {messy}" in r.stdout and str(good) not in r.stdout
     assert messy.read_text().startswith("material  m")       # --check changes nothing
     r = run("--diff", str(messy))
-    assert r.returncode == 0 and "+    a = 1" in r.stdout
+    assert r.returncode == 1 and "+    a = 1" in r.stdout      # as ruff format --diff: changes are findings
+    assert run("--diff", str(good)).returncode == 0
     r = run(str(good), str(messy))
     assert r.returncode == 0, r.stderr
     assert messy.read_text() == "material m {\n    a = 1\n    output color(front: a)\n}\n"

@@ -11,10 +11,18 @@ from matc.report import format_text
 
 
 def use_color(choice: str, stream) -> bool:
+    """--color always/never decide; with auto, a non-empty NO_COLOR turns colour
+    off (no-color.org) and then a non-empty FORCE_COLOR turns it on
+    (force-color.org), else a terminal gets colour: an opt-out beats an opt-in."""
+    import os
     if choice == "always":
         return True
     if choice == "never":
         return False
+    if os.environ.get("NO_COLOR"):
+        return False
+    if os.environ.get("FORCE_COLOR"):
+        return True
     return hasattr(stream, "isatty") and stream.isatty()
 
 

@@ -16,7 +16,8 @@ from matc.commands.options import color_option
 @click.command("fmt")
 @click.argument("files", nargs=-1, required=True, type=click.Path(allow_dash=True))
 @click.option("--check", is_flag=True, help="Change nothing; list the files that would change and exit 1 if any.")
-@click.option("--diff", "show_diff", is_flag=True, help="Change nothing; print a unified diff of what would change.")
+@click.option("--diff", "show_diff", is_flag=True,
+              help="Change nothing; print a unified diff of what would change and exit 1 if anything would.")
 @color_option
 def command(files, check, show_diff, color):
     """Lay out FILEs in the one canonical layout of the matc language, in place
@@ -25,7 +26,8 @@ def command(files, check, show_diff, color):
     nothing more.  A file with syntax errors is left as it is.
 
     Exit status: 0 done (or, with --check, nothing would change), 1 a file has
-    syntax errors (or, with --check, would change), 2 usage or I/O trouble.
+    syntax errors (or, with --check or --diff, would change), 2 usage or I/O
+    trouble.
     """
     changed, diags = [], []
     for path in files:
@@ -55,4 +57,4 @@ def command(files, check, show_diff, color):
                 diags += e.diagnostics
                 continue
             click.echo(f"reformatted {display_path(name)}", err=True)
-    raise SystemExit(exit_status(diags, findings=check and bool(changed)))
+    raise SystemExit(exit_status(diags, findings=(check or show_diff) and bool(changed)))

@@ -19,7 +19,7 @@ import os
 import stat
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Sequence
 
 from matc.diagnostics import Diagnostic, Note, dedupe, diag
 from matc.display import display, display_path, unsafe
@@ -45,10 +45,11 @@ def bundled_stdlib() -> Optional[Path]:
     return None
 
 
-def stdlib_dirs() -> list[Path]:
-    """Where an import is looked for after the importing file's directory."""
+def stdlib_dirs(extra: Sequence[str] = ()) -> list[Path]:
+    """Where an import is looked for after the importing file's directory:
+    ``extra`` (a configuration's import-path), $MATC_PATH, the stdlib."""
     std = bundled_stdlib()
-    return import_path_dirs() + ([std] if std else [])
+    return [Path(e) for e in extra] + import_path_dirs() + ([std] if std else [])
 
 
 @dataclass
@@ -63,9 +64,10 @@ class _Imports:
     """The import graph read from one top-level file: which files each file
     imports (by real path) and where an import may be read from."""
 
-    def __init__(self, top: str):
+    def __init__(self, top: str, extra: Sequence[str] = ()):
         base = Path.cwd() if top in ("<stdin>", "-") else Path(top).parent
-        self.roots = [r for r in (_real(d) for d in [base] + stdlib_dirs()) if r is not None]
+        self.search = stdlib_dirs(extra)
+        self.roots = [r for r in (_real(d) for d in [base] + self.search) if r is not None]
         self.edges: dict[str, list[str]] = {}
         self.visited: set[str] = set()
 
@@ -97,15 +99,16 @@ def _inside(real: str, root: str) -> bool:
         return False
 
 
-def load_source(text: str, path: str) -> Loaded:
-    """Parse and lower one file (and read what it imports)."""
+def load_source(text: str, path: str, import_path: Sequence[str] = ()) -> Loaded:
+    """Parse and lower one file (and read what it imports; ``import_path``:
+    directories searched before $MATC_PATH, and allowed as it is)."""
     diags: list[Diagnostic] = []
     module, syntax = parse(text, path)
     diags += syntax
     if module is None:
         return Loaded(None, [], diags)
     scope = ModuleScope()
-    graph = _Imports(path)
+    graph = _Imports(path, import_path)
     top = _real(Path(path)) if path not in ("<stdin>", "-") else None
     top = top or path
     graph.visited.add(top)
@@ -192,13 +195,14 @@ def _resolve_import(name: str, importer: str, graph: _Imports) -> tuple[Optional
     """The file ``import "name"`` in ``importer`` reads, or None and why not.
 
     The first candidate that exists decides: beside the importer, then each
-    $MATC_PATH directory, then the stdlib.  It must be a regular file whose
+    directory of the configuration's import-path and of $MATC_PATH, then the
+    stdlib.  It must be a regular file whose
     real path lies inside one of ``graph.roots``; nothing is opened here."""
     bad = _bad_name(name)
     if bad:
         return None, bad
     base = Path.cwd() if importer in ("<stdin>", "-") else Path(importer).parent
-    dirs = [base] + stdlib_dirs()
+    dirs = [base] + graph.search
     for d in dirs:
         p = d / name
         try:
@@ -213,7 +217,7 @@ def _resolve_import(name: str, importer: str, graph: _Imports) -> tuple[Optional
         if not stat.S_ISREG(st.st_mode):
             return None, f"cannot import \"{display(name)}\": {display_path(p)} is not a regular file"
         return p, ""
-    where = ", ".join(display_path(d) for d in stdlib_dirs()) or "no stdlib directory"
+    where = ", ".join(display_path(d) for d in graph.search) or "no stdlib directory"
     return None, f"cannot find \"{display(name)}\" beside {display_path(importer)} or in the stdlib ({where})"
 
 

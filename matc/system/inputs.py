@@ -13,7 +13,7 @@ import stat
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Sequence
 
 from matc.diagnostics import Diagnostic, diag
 from matc.display import display_path
@@ -213,9 +213,11 @@ def _limit(kind: Optional[str]) -> int:
     return MAX_TEXT_BYTES if kind in TEXT_KINDS else MAX_DATA_BYTES
 
 
-def read_input(path, kind: Optional[str] = None, data: Optional[bytes] = None) -> Input:
+def read_input(path, kind: Optional[str] = None, data: Optional[bytes] = None,
+               import_path: Sequence[str] = ()) -> Input:
     """Read and load ``path`` ("-": stdin; or a Source); ``data``, when given,
-    is its content already read (by a command that had to look at it first)."""
+    is its content already read (by a command that had to look at it first);
+    ``import_path``: more directories a source's imports are looked for in."""
     if isinstance(path, Source):
         path, data = path.name, path.read() if data is None else data
     path = os.fspath(path)
@@ -248,5 +250,5 @@ def read_input(path, kind: Optional[str] = None, data: Optional[bytes] = None) -
         program, diags = from_json(text, name)
         return Input(name, kind, list(program.materials) if program else [], list(diags))
     from matc.frontend.loader import load_source
-    loaded = load_source(text, name)
+    loaded = load_source(text, name, import_path)
     return Input(name, kind, loaded.materials, loaded.diagnostics)

@@ -1,0 +1,290 @@
+"""Lint configuration: ``[tool.matc]`` in ``pyproject.toml`` or a ``matc.toml``.
+
+Each file's configuration is the closest one found walking up from its
+directory (as ruff does): in each directory ``matc.toml`` first, then a
+``pyproject.toml`` that has a ``[tool.matc]`` table (a ``matc.toml`` holds
+the same keys at its top level).  Flags beat the file: ``--config PATH``
+uses one file for every input, ``--isolated`` none, ``--select`` replaces
+``select``, ``--ignore`` and ``--exclude`` add to ``ignore`` and
+``extend-exclude``, ``--fail-on`` replaces ``fail-on``.
+
+Only warnings and notes can be selected or ignored: an error means the
+material does not compile, and a linter that hid it would say otherwise.
+A code is reported when the longest selector matching it (a code or a
+prefix of one: ``W``, ``W4``, ``W402``; ``ALL``) comes from ``select``; on a
+tie ``ignore`` wins, and ``per-file-ignores`` always does.
+"""
+from __future__ import annotations
+
+import fnmatch
+import os
+import re
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Optional
+
+from matc.diagnostics import CODES, MatcError, Severity, diag
+from matc.ir.fragments import Span
+
+CONFIG_NAMES = ("matc.toml", "pyproject.toml")
+FAIL_ON = {"error": Severity.ERROR, "warning": Severity.WARNING, "note": Severity.NOTE, "never": None}
+#: Directories a walk never enters unless ``exclude`` says otherwise (hidden ones are skipped anyway).
+DEFAULT_EXCLUDE = (".git", ".hg", ".svn", ".matc_cache", ".venv", "venv", "node_modules", "__pycache__",
+                   "build", "dist", "site-packages")
+_KEYS = ("select", "ignore", "per-file-ignores", "fail-on", "exclude", "extend-exclude", "import-path")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What one file is linted with.  ``root``: the directory that relative
+    globs and import paths are taken from (the config file's)."""
+    source: Optional[str] = None            # the config file; None: the defaults
+    root: str = "."
+    select: tuple[str, ...] = ("ALL",)
+    ignore: tuple[str, ...] = ()
+    per_file_ignores: tuple[tuple[str, tuple[str, ...]], ...] = ()
+    fail_on: str = "error"
+    exclude: tuple[str, ...] = DEFAULT_EXCLUDE
+    extend_exclude: tuple[str, ...] = ()
+    import_path: tuple[str, ...] = ()       # absolute directories
+
+    def reports(self, code: str, path: str) -> bool:
+        """Whether a diagnostic ``code`` found in ``path`` is shown."""
+        if code[0] not in "WN":
+            return True
+        if any(_matches(code, codes) for glob, codes in self.per_file_ignores if _glob(self._rel(path), glob)):
+            return False
+        best_select = max((len(s) for s in self.select if _matches(code, (s,))), default=-1)
+        best_ignore = max((len(s) for s in self.ignore if _matches(code, (s,))), default=-1)
+        return best_select > best_ignore
+
+    def excluded(self, path: str) -> bool:
+        """Whether a walk skips ``path``: a pattern without "/" matches any
+        of its names below the root, one with "/" the path from the root."""
+        rel = self._rel(path)
+        names = [n for n in rel.split("/") if n not in ("", ".", "..")]
+        for pat in self.exclude + self.extend_exclude:
+            if "/" in pat.rstrip("/"):
+                if _glob(rel, pat.rstrip("/")):
+                    return True
+            elif any(fnmatch.fnmatchcase(n, pat.rstrip("/")) for n in names):
+                return True
+        return False
+
+    @property
+    def fail_level(self) -> Optional[Severity]:
+        return FAIL_ON[self.fail_on]
+
+    def _rel(self, path: str) -> str:
+        if path in ("-", "<stdin>"):
+            return path
+        return Path(os.path.relpath(os.path.abspath(path), self.root)).as_posix()
+
+
+@dataclass(frozen=True)
+class Overrides:
+    """The command line's part: flags beat the file (see the module's doc)."""
+    config: Optional[str] = None            # --config PATH
+    isolated: bool = False
+    select: Optional[tuple[str, ...]] = None
+    ignore: tuple[str, ...] = ()
+    fail_on: Optional[str] = None
+    exclude: tuple[str, ...] = ()
+
+    def apply(self, s: Settings) -> Settings:
+        return replace(s, select=self.select if self.select is not None else s.select,
+                       ignore=s.ignore + self.ignore, fail_on=self.fail_on or s.fail_on,
+                       extend_exclude=s.extend_exclude + self.exclude)
+
+
+def _matches(code: str, selectors) -> bool:
+    return any(s == "ALL" or code.startswith(s) for s in selectors)
+
+
+def _glob(rel: str, pattern: str) -> bool:
+    """fnmatch where ``*`` also crosses "/"; a pattern without "/" matches the
+    file name, and a leading ``**/`` may match nothing."""
+    if "/" not in pattern:
+        return fnmatch.fnmatchcase(rel.rsplit("/", 1)[-1], pattern)
+    return fnmatch.fnmatchcase(rel, pattern) or (pattern.startswith("**/") and fnmatch.fnmatchcase(rel, pattern[3:]))
+
+
+def selector_problem(s: str) -> Optional[str]:
+    """Why ``s`` is not a selector (None when it is one)."""
+    if s == "ALL":
+        return None
+    if s[:1] == "E":
+        return f"'{s}' names errors, which cannot be selected or ignored (the material would still not compile)"
+    if not re.fullmatch(r"[WN]\d{0,3}", s) or not any(c.startswith(s) for c in CODES):
+        return f"'{s}' is not a warning or note code, or a prefix of one (W, W4, W402, N704, ALL)"
+    return None
+
+
+class Configs:
+    """The settings of each input, found once per directory."""
+
+    def __init__(self, overrides: Overrides = Overrides()):
+        self.overrides = overrides
+        self._by_dir: dict[str, Settings] = {}
+        self._fixed: Optional[Settings] = None
+        if overrides.isolated:
+            self._fixed = overrides.apply(Settings(root=os.getcwd()))
+        elif overrides.config is not None:
+            self._fixed = overrides.apply(load_config(overrides.config))
+
+    def for_path(self, path: str) -> Settings:
+        """The settings for the input ``path`` ("-": the current directory's)."""
+        if self._fixed is not None:
+            return self._fixed
+        d = os.getcwd() if path in ("-", "<stdin>") else os.path.dirname(os.path.abspath(path))
+        return self.for_dir(d)
+
+    def for_dir(self, d: str) -> Settings:
+        got = self._by_dir.get(d)
+        if got is None:
+            if self._fixed is not None:
+                return self._fixed
+            found = _config_in(d)
+            parent = os.path.dirname(d)
+            if found is not None:
+                got = self.overrides.apply(load_config(found))
+            elif parent != d:
+                got = self.for_dir(parent)
+            else:
+                got = self.overrides.apply(Settings(root=os.getcwd()))
+            self._by_dir[d] = got
+        return got
+
+
+def _config_in(d: str) -> Optional[str]:
+    for name in CONFIG_NAMES:
+        p = os.path.join(d, name)
+        if not os.path.isfile(p):
+            continue
+        if name == "matc.toml":
+            return p
+        try:
+            with open(p, "rb") as f:
+                data = f.read()
+        except OSError:
+            continue
+        # Only a pyproject.toml that speaks of matc is read as TOML.
+        if b"matc" in data and _table(_parse(p, data), p) is not None:
+            return p
+    return None
+
+
+def _toml():
+    try:
+        import tomllib
+    except ModuleNotFoundError:          # Python 3.10: the same parser, as a package
+        import tomli as tomllib
+    return tomllib
+
+
+def _bad(path: str, message: str, line: int = 1, col: int = 1) -> MatcError:
+    return MatcError([diag("E902", message, Span(path, line, col, line, col + 1))])
+
+
+def _parse(path: str, data: bytes) -> dict:
+    toml = _toml()
+    try:
+        return toml.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as e:
+        raise _bad(path, f"a configuration file must be UTF-8: {e.reason}") from None
+    except toml.TOMLDecodeError as e:
+        m = re.search(r"\(at line (\d+), column (\d+)\)", str(e))
+        message = re.sub(r"\s*\(at (line \d+, column \d+|end of document)\)", "", str(e))
+        lines = data.count(b"\n") + 1
+        line, col = (int(m.group(1)), int(m.group(2))) if m else (lines, 1)
+        raise _bad(path, f"not valid TOML: {message}", line, col) from None
+
+
+def _table(doc: dict, path: str) -> Optional[dict]:
+    if os.path.basename(path) == "matc.toml":
+        return doc
+    tool = doc.get("tool")
+    return tool.get("matc") if isinstance(tool, dict) else None
+
+
+def _where(text: str, key: str) -> tuple[int, int]:
+    """Line and column of ``key =`` in ``text`` (its first), else 1:1: the
+    TOML reader gives values, not places."""
+    m = re.search(r'^[ \t]*(["\']?)' + re.escape(key) + r'\1[ \t]*=', text, re.M)
+    if not m:
+        return 1, 1
+    return text.count("\n", 0, m.start()) + 1, m.start(1) - (text.rfind("\n", 0, m.start()) + 1) + 1
+
+
+def load_config(path: str) -> Settings:
+    """The settings a config file gives (E902, with the place, when it is
+    unreadable or wrong: exit status 2)."""
+    try:
+        with open(path, "rb") as f:
+            data = f.read()
+    except OSError as e:
+        raise MatcError([diag("E902", f"cannot read configuration {path}: {e.strerror or e}")]) from None
+    table = _table(_parse(path, data), path)
+    if table is None:
+        raise _bad(path, "this pyproject.toml has no [tool.matc] table")
+    text = data.decode("utf-8")
+    root = os.path.dirname(os.path.abspath(path))
+
+    def bad(key: str, message: str) -> MatcError:
+        return _bad(path, message, *_where(text, key))
+
+    def strings(key: str) -> tuple[str, ...]:
+        v = table[key]
+        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+            raise bad(key, f"'{key}' must be a list of strings")
+        return tuple(v)
+
+    def selectors(key: str, v) -> tuple[str, ...]:
+        for s in v:
+            problem = selector_problem(s)
+            if problem:
+                raise bad(key, f"in '{key}': {problem}")
+        return tuple(v)
+
+    got: dict = {}
+    for key in table:
+        if key not in _KEYS:
+            raise bad(key, f"unknown key '{key}' (known: {', '.join(_KEYS)})")
+    if "select" in table:
+        got["select"] = selectors("select", strings("select"))
+    if "ignore" in table:
+        got["ignore"] = selectors("ignore", strings("ignore"))
+    if "fail-on" in table:
+        if table["fail-on"] not in FAIL_ON:
+            raise bad("fail-on", f"'fail-on' must be one of {', '.join(FAIL_ON)}")
+        got["fail_on"] = table["fail-on"]
+    for key in ("exclude", "extend-exclude"):
+        if key in table:
+            got[key.replace("-", "_")] = strings(key)
+    if "import-path" in table:
+        got["import_path"] = tuple(os.path.normpath(os.path.join(root, p)) for p in strings("import-path"))
+    if "per-file-ignores" in table:
+        pfi = table["per-file-ignores"]
+        if not isinstance(pfi, dict):
+            raise bad("per-file-ignores", "'per-file-ignores' must be a table of glob = [codes]")
+        entries = []
+        for glob, codes in pfi.items():
+            if not isinstance(codes, list) or not all(isinstance(x, str) for x in codes):
+                raise bad(glob, f"per-file-ignores '{glob}' must be a list of strings")
+            entries.append((glob, selectors(glob, codes)))
+        got["per_file_ignores"] = tuple(entries)
+    return Settings(source=path, root=root, **got)
+
+
+@dataclass(frozen=True)
+class Filtered:
+    """One input's diagnostics after its settings: what is shown, and
+    whether any reaches its ``fail-on``."""
+    diagnostics: list = field(default_factory=list)
+    failing: bool = False
+
+
+def apply_settings(diags, path: str, settings: Settings) -> Filtered:
+    shown = [d for d in diags if settings.reports(d.code, path)]
+    level = settings.fail_level
+    return Filtered(shown, level is not None and any(d.level >= level for d in shown))

@@ -1,0 +1,50 @@
+"""The files ``matc lint DIR`` reads: those below DIR whose extension names
+an input kind, in a deterministic order.
+
+Hidden files and directories (a name starting with ".") and what the
+configuration excludes (matc.config: ``exclude``, ``extend-exclude``,
+``--exclude``; each directory by its own closest configuration) are skipped.
+Symbolic links to directories are not followed, so a walk never leaves the
+tree or loops; a symbolic link to a file is read like the file.  A file named
+on the command line is always read, excluded or not.
+"""
+from __future__ import annotations
+
+import os
+
+from matc.config import Configs
+from matc.diagnostics import diag
+from matc.display import display_path
+
+WALKED_SUFFIXES = (".mat", ".vml", ".json", ".bin")
+
+
+def expand_inputs(inputs, configs: Configs) -> tuple[list, list]:
+    """``inputs`` with each directory replaced by the files it holds (sorted
+    by path, a directory's files before its subdirectories'), and an E112 for
+    each directory that could not be listed."""
+    out, errors = [], []
+    for p in inputs:
+        if isinstance(p, (str, os.PathLike)) and os.fspath(p) != "-" and os.path.isdir(p):
+            out += walk_dir(os.fspath(p), configs, errors)
+        else:
+            out.append(p)
+    return out, errors
+
+
+def walk_dir(top: str, configs: Configs, errors: list) -> list[str]:
+    def unreadable(e: OSError) -> None:
+        errors.append(diag("E112", f"cannot list directory {display_path(e.filename)}: {e.strerror or e}"))
+
+    found = []
+    for d, dirs, files in os.walk(top, onerror=unreadable, followlinks=False):
+        settings = configs.for_dir(os.path.abspath(d))
+        dirs[:] = sorted(x for x in dirs if not x.startswith(".") and not os.path.islink(os.path.join(d, x))
+                         and not settings.excluded(os.path.join(d, x)))
+        for name in sorted(files):
+            path = os.path.normpath(os.path.join(d, name))
+            if (name.startswith(".") or os.path.splitext(name)[1].lower() not in WALKED_SUFFIXES
+                    or settings.excluded(path)):
+                continue
+            found.append(path)
+    return found
