@@ -201,7 +201,9 @@ def _parse(path: str, data: bytes) -> dict:
 
 
 def _table(doc: dict, path: str) -> Optional[dict]:
-    if os.path.basename(path) == "matc.toml":
+    """The settings table: [tool.matc] of a pyproject.toml; the whole file of
+    any other (matc.toml, or whatever --config names), as ruff reads its own."""
+    if os.path.basename(path) != "pyproject.toml":
         return doc
     tool = doc.get("tool")
     return tool.get("matc") if isinstance(tool, dict) else None

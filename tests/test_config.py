@@ -1,0 +1,184 @@
+"""matc lint's configuration: [tool.matc] / matc.toml, found as ruff finds
+its own, and the flags that beat it (man/matc-lint.1, CONFIGURATION)."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from matc import api
+from matc.config import Configs, Overrides, Settings, load_config
+from matc.diagnostics import MatcError
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# W402 at 2:10 (a layer typo), W401 at 3:5 (an unused binding)
+WARNED = 'material m {\n    uv = geometry("map_U", "map_v", "")\n    x = 1\n    output color(front: uv)\n}\n'
+
+
+def codes(res) -> list[str]:
+    return [d.code for d in res.diagnostics]
+
+
+def write(p: Path, text: str) -> Path:
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def cli(*args, cwd=None):
+    env = {k: v for k, v in os.environ.items() if k not in ("MATC_DEBUG", "NO_COLOR", "FORCE_COLOR")}
+    env["MATC_NO_CACHE"] = "1"
+    return subprocess.run([sys.executable, "-m", "matc", *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd or ROOT, env=env, timeout=120)
+
+
+def test_no_configuration_reports_everything(tmp_path):
+    f = write(tmp_path / "a.mat", WARNED)
+    assert codes(api.lint(str(f))) == ["W402", "W401"]
+
+
+def test_pyproject_tool_matc_found_walking_up(tmp_path):
+    write(tmp_path / "pyproject.toml", '[project]\nname = "x"\n\n[tool.matc]\nignore = ["W401"]\n')
+    f = write(tmp_path / "deep" / "er" / "a.mat", WARNED)
+    assert codes(api.lint(str(f))) == ["W402"]
+
+
+def test_closest_configuration_wins_and_files_are_not_merged(tmp_path):
+    write(tmp_path / "pyproject.toml", '[tool.matc]\nignore = ["W401"]\n')
+    write(tmp_path / "sub" / "matc.toml", 'ignore = ["W402"]\n')
+    outer = write(tmp_path / "a.mat", WARNED)
+    inner = write(tmp_path / "sub" / "b.mat", WARNED)
+    res = api.lint([str(outer), str(inner)])
+    assert [(Path(d.span.file).name, d.code) for d in res.diagnostics] == [("a.mat", "W402"), ("b.mat", "W401")]
+
+
+def test_matc_toml_beats_pyproject_in_the_same_directory(tmp_path):
+    write(tmp_path / "pyproject.toml", '[tool.matc]\nignore = ["W401"]\n')
+    write(tmp_path / "matc.toml", 'ignore = ["W402"]\n')
+    assert codes(api.lint(str(write(tmp_path / "a.mat", WARNED)))) == ["W401"]
+
+
+def test_pyproject_without_tool_matc_is_passed_over(tmp_path):
+    write(tmp_path / "pyproject.toml", '[tool.matc]\nignore = ["W401"]\n')
+    write(tmp_path / "sub" / "pyproject.toml", '[project]\nname = "not-about-matc"\n')
+    assert codes(api.lint(str(write(tmp_path / "sub" / "a.mat", WARNED)))) == ["W402"]
+
+
+def test_config_flag_and_isolated(tmp_path):
+    write(tmp_path / "matc.toml", 'ignore = ["W401", "W402"]\n')
+    other = write(tmp_path / "elsewhere" / "strict.toml", 'select = ["W401"]\n')   # any name but pyproject.toml
+    f = write(tmp_path / "a.mat", WARNED)
+    assert codes(api.lint(str(f))) == []
+    assert codes(api.lint(str(f), config=str(other))) == ["W401"]
+    assert codes(api.lint(str(f), isolated=True)) == ["W402", "W401"]
+
+
+def test_select_replaces_and_ignore_adds(tmp_path):
+    write(tmp_path / "matc.toml", 'select = ["W402"]\nignore = ["W401"]\n')
+    f = write(tmp_path / "a.mat", WARNED)
+    assert codes(api.lint(str(f))) == ["W402"]
+    assert codes(api.lint(str(f), select=["W4"])) == ["W402"]          # the file's ignore still holds
+    assert codes(api.lint(str(f), select=["ALL"], ignore=["W402"])) == []
+
+
+def test_the_more_specific_selector_wins_and_ignore_wins_a_tie():
+    s = Settings(select=("W402",), ignore=("W4",))
+    assert s.reports("W402", "a.mat") and not s.reports("W401", "a.mat")
+    s = Settings(select=("W4",), ignore=("W402",))
+    assert not s.reports("W402", "a.mat") and s.reports("W401", "a.mat")
+    assert not Settings(select=("W4",), ignore=("W4",)).reports("W401", "a.mat")
+    assert Settings(select=("W402",), ignore=("ALL",)).reports("W402", "a.mat")
+
+
+def test_errors_are_always_reported_and_cannot_be_configured_away(tmp_path):
+    assert Settings(select=("W402",), ignore=("ALL",)).reports("E104", "a.mat")
+    write(tmp_path / "matc.toml", 'ignore = ["E104"]\n')
+    f = write(tmp_path / "a.mat", "material m {\n    output color(front: nowhere)\n}\n")
+    res = api.lint(str(f))
+    assert codes(res) == ["E902"] and res.exit_status() == 2
+    assert "cannot be selected or ignored" in res.diagnostics[0].message
+
+
+def test_per_file_ignores_by_name_and_by_path(tmp_path):
+    write(tmp_path / "matc.toml", '[per-file-ignores]\n"gen_*.mat" = ["W401"]\n"tests/*" = ["W4"]\n')
+    a = write(tmp_path / "gen_a.mat", WARNED)
+    b = write(tmp_path / "tests" / "deep" / "b.mat", WARNED)
+    c = write(tmp_path / "c.mat", WARNED)
+    res = api.lint([str(a), str(b), str(c)])
+    assert [(Path(d.span.file).name, d.code) for d in res.diagnostics] == [
+        ("c.mat", "W402"), ("c.mat", "W401"), ("gen_a.mat", "W402")]
+
+
+def test_fail_on_from_the_file_and_the_flag_beats_it(tmp_path):
+    write(tmp_path / "matc.toml", 'fail-on = "warning"\n')
+    f = write(tmp_path / "a.mat", WARNED)
+    assert api.lint(str(f)).exit_status() == 1
+    assert api.lint(str(f), fail_on="never").exit_status() == 0
+    assert api.lint(str(f), isolated=True).exit_status() == 0
+    r = cli("lint", f)
+    assert r.returncode == 1, r.stderr
+    assert cli("lint", "--fail-on", "error", f).returncode == 0
+
+
+def test_fail_on_is_each_files_own(tmp_path):
+    write(tmp_path / "strict" / "matc.toml", 'fail-on = "warning"\n')
+    lax = write(tmp_path / "lax" / "a.mat", WARNED)
+    strict = write(tmp_path / "strict" / "a.mat", WARNED)
+    assert api.lint(str(lax)).exit_status() == 0
+    assert api.lint([str(lax), str(strict)]).exit_status() == 1
+
+
+def test_import_path_is_relative_to_the_configuration(tmp_path):
+    write(tmp_path / "shared" / "lib.mat", "fn half(x) = x * 0.5\n")
+    src = 'import "lib.mat"\nmaterial m {\n    output color(front: half(rgb(1, 1, 1)))\n}\n'
+    f = write(tmp_path / "proj" / "src" / "a.mat", src)
+    assert "E103" in codes(api.lint(str(f)))
+    write(tmp_path / "proj" / "matc.toml", 'import-path = ["../shared"]\n')
+    assert codes(api.lint(str(f))) == []
+
+
+@pytest.mark.parametrize("text, line, col, words", [
+    ('select = ["W401"\nignore = []\n', 2, 1, "not valid TOML"),
+    ('select = ["W401"]\n\nfail_on = "warning"\n', 3, 1, "unknown key 'fail_on'"),
+    ('ignore = ["W401"]\nselect = "W401"\n', 2, 1, "must be a list of strings"),
+    ('select = ["W9999"]\n', 1, 1, "not a warning or note code"),
+    ('fail-on = "sometimes"\n', 1, 1, "must be one of"),
+    ('[per-file-ignores]\n  "*.mat" = "W401"\n', 2, 3, "must be a list of strings"),
+])
+def test_a_broken_configuration_is_e902_at_its_place(tmp_path, text, line, col, words):
+    cfg = write(tmp_path / "matc.toml", text)
+    with pytest.raises(MatcError) as e:
+        load_config(str(cfg))
+    d = e.value.diagnostics[0]
+    assert d.code == "E902" and words in d.message, d.message
+    assert (d.span.file, d.span.line, d.span.col) == (str(cfg), line, col)
+
+
+def test_a_broken_configuration_exits_2_with_file_line_col(tmp_path):
+    write(tmp_path / "pyproject.toml", '[tool.matc]\nselect = ["W401"\n')
+    f = write(tmp_path / "a.mat", WARNED)
+    r = cli("lint", f)
+    assert r.returncode == 2
+    assert f"{tmp_path / 'pyproject.toml'}:3:1: error: not valid TOML" in r.stdout + r.stderr, r.stdout + r.stderr
+    assert "[E902]" in r.stdout + r.stderr and "Traceback" not in r.stderr
+
+
+def test_selector_flags_are_checked(tmp_path):
+    f = write(tmp_path / "a.mat", WARNED)
+    r = cli("lint", "--select", "E104", f)
+    assert r.returncode == 2 and "errors, which cannot be selected" in r.stderr
+    r = cli("lint", "--select", "W402,W401", "--ignore", "W401", f)
+    assert r.returncode == 0 and "[W402]" in r.stdout and "[W401]" not in r.stdout
+    assert cli("lint", "--config", tmp_path / "missing.toml", f).returncode == 2
+    assert cli("lint", "--config", f, "--isolated", f).returncode == 2
+
+
+def test_configs_are_read_once_per_directory(tmp_path):
+    write(tmp_path / "matc.toml", 'ignore = ["W401"]\n')
+    configs = Configs(Overrides())
+    a = configs.for_path(str(tmp_path / "x" / "a.mat"))
+    assert a.source == str(tmp_path / "matc.toml") and a is configs.for_path(str(tmp_path / "x" / "b.mat"))

@@ -1,0 +1,209 @@
+"""matc lint DIR (walking, excludes, symlinks), NO_COLOR/FORCE_COLOR, the
+summary's place and the lint cache (man/matc-lint.1: DIRECTORIES, CACHE,
+ENVIRONMENT)."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from matc import api
+from matc import lint_cache
+from matc.config import Configs, Overrides
+from matc.walk import walk_dir
+
+ROOT = Path(__file__).resolve().parent.parent
+WARNED = 'material m {\n    uv = geometry("map_U", "map_v", "")\n    output color(front: uv)\n}\n'
+CLEAN = "material c {\n    output color(front: rgb(1, 0, 0))\n}\n"
+
+
+def write(p: Path, text: str = CLEAN) -> Path:
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def cli(*args, cwd, env_extra=None, merge=False):
+    env = {k: v for k, v in os.environ.items() if k not in ("MATC_DEBUG", "NO_COLOR", "FORCE_COLOR",
+                                                              "MATC_NO_CACHE", "MATC_CACHE_DIR")}
+    env.update(env_extra or {})
+    return subprocess.run([sys.executable, "-m", "matc", *map(str, args)], stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT if merge else subprocess.PIPE, text=True, cwd=cwd, env=env,
+                          timeout=120)
+
+
+@pytest.fixture
+def tree(tmp_path):
+    t = tmp_path / "proj"
+    for rel in ("b.mat", "a.MAT", "z.vml", "sub/c.json", "sub/deeper/d.bin", ".hidden/h.mat", ".h.mat",
+                "node_modules/n.mat", "notes.txt", "sub/e.mat.orig"):
+        write(t / rel)
+    return t
+
+
+def rel(paths, top):
+    return [Path(p).relative_to(top).as_posix() for p in paths]
+
+
+def test_a_walk_takes_inputs_by_extension_in_a_fixed_order(tree):
+    errors = []
+    got = walk_dir(str(tree), Configs(Overrides(isolated=True)), errors)
+    assert rel(got, tree) == ["a.MAT", "b.mat", "z.vml", "sub/c.json", "sub/deeper/d.bin"] and errors == []
+
+
+def test_excludes_from_the_configuration_and_the_flag(tree):
+    write(tree / "matc.toml", 'extend-exclude = ["deeper", "z.*"]\n')
+    assert rel(walk_dir(str(tree), Configs(), []), tree) == ["a.MAT", "b.mat", "sub/c.json"]
+    got = walk_dir(str(tree), Configs(Overrides(exclude=("sub/c.json",))), [])
+    assert rel(got, tree) == ["a.MAT", "b.mat"]
+    write(tree / "matc.toml", 'exclude = []\n')      # replaces the defaults: node_modules is walked
+    assert "node_modules/n.mat" in rel(walk_dir(str(tree), Configs(), []), tree)
+
+
+def test_a_nested_configuration_excludes_below_itself(tree):
+    write(tree / "sub" / "matc.toml", 'extend-exclude = ["*.json"]\n')
+    assert rel(walk_dir(str(tree), Configs(), []), tree) == ["a.MAT", "b.mat", "z.vml", "sub/deeper/d.bin"]
+
+
+@pytest.mark.skipif(not hasattr(os, "symlink"), reason="no symbolic links here")
+def test_symlinked_directories_are_not_followed(tree, tmp_path):
+    outside = write(tmp_path / "outside" / "o.mat").parent
+    os.symlink(outside, tree / "link")
+    os.symlink(tree, tree / "sub" / "loop")
+    os.symlink(outside / "o.mat", tree / "sub" / "f.mat")
+    got = rel(walk_dir(str(tree), Configs(Overrides(isolated=True)), []), tree)
+    assert got == ["a.MAT", "b.mat", "z.vml", "sub/c.json", "sub/f.mat", "sub/deeper/d.bin"]
+
+
+def test_lint_a_directory(tmp_path):
+    write(tmp_path / "p" / "a.mat", WARNED)
+    write(tmp_path / "p" / "q" / "b.mat")
+    write(tmp_path / "p" / "build" / "gen.mat", "material {")     # excluded by default
+    r = cli("lint", "--isolated", "--no-cache", "p", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("p/a.mat:2:10: warning:") and "[W402]" in r.stdout
+    assert r.stderr == "matc lint: 1 warning in 2 files\n"
+    r = cli("lint", "--isolated", "--no-cache", "p", "p/build/gen.mat", cwd=tmp_path)   # named: read anyway
+    assert r.returncode == 1 and "p/build/gen.mat" in r.stdout
+
+
+def test_lint_an_empty_directory_warns_and_exits_0(tmp_path):
+    (tmp_path / "empty").mkdir()
+    r = cli("lint", "--no-cache", "empty", cwd=tmp_path)
+    assert r.returncode == 0 and "no .mat, .vml, .json or .bin file found in empty" in r.stderr
+
+
+@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="root can list any directory")
+def test_an_unreadable_directory_is_e112(tmp_path):
+    locked = tmp_path / "p" / "locked"
+    write(locked / "a.mat")
+    locked.chmod(0)
+    try:
+        res = api.lint(str(tmp_path / "p"), isolated=True)
+        assert [d.code for d in res.diagnostics] == ["E112"] and res.exit_status() == 2
+    finally:
+        locked.chmod(0o700)
+
+
+@pytest.mark.parametrize("env, flag, coloured", [
+    ({}, [], False),
+    ({"FORCE_COLOR": "1"}, [], True),
+    ({"NO_COLOR": "1"}, ["--color", "always"], True),
+    ({"NO_COLOR": "1", "FORCE_COLOR": "1"}, [], False),
+    ({"NO_COLOR": "", "FORCE_COLOR": "1"}, [], True),
+    ({"FORCE_COLOR": "1"}, ["--color", "never"], False),
+])
+def test_no_color_and_force_color(tmp_path, env, flag, coloured):
+    write(tmp_path / "a.mat", WARNED)
+    r = cli("lint", "--no-cache", *flag, "a.mat", cwd=tmp_path, env_extra=env)
+    assert ("\x1b[" in r.stdout) == coloured, r.stdout
+
+
+def test_the_summary_comes_after_the_report(tmp_path):
+    write(tmp_path / "a.mat", WARNED)
+    r = cli("lint", "--no-cache", "a.mat", cwd=tmp_path, merge=True)
+    lines = r.stdout.splitlines()
+    assert lines[0].startswith("a.mat:2:10: warning") and lines[-1] == "matc lint: 1 warning in 1 file"
+
+
+# --------------------------------------------------------------------------- the cache
+
+def entries(cache: Path) -> list[Path]:
+    return sorted((cache / "lint-1").glob("*.json")) if (cache / "lint-1").is_dir() else []
+
+
+def test_a_warm_run_reads_the_cache_and_says_the_same(tmp_path):
+    write(tmp_path / "a.mat", WARNED)
+    cold = cli("lint", "a.mat", cwd=tmp_path)
+    cache = tmp_path / ".matc_cache"
+    assert len(entries(cache)) == 1 and (cache / "CACHEDIR.TAG").is_file()
+    assert (cache / ".gitignore").read_text() == "*\n"
+    warm = cli("lint", "a.mat", cwd=tmp_path)
+    assert (warm.stdout, warm.stderr, warm.returncode) == (cold.stdout, cold.stderr, cold.returncode)
+    assert "    uv = geometry" in warm.stdout          # a hit still shows the source line
+    assert not [p for p in cache.rglob("*") if p.name.startswith(".tmp-")]
+
+
+def test_the_cache_is_keyed_by_content_and_ignores_a_bad_entry(tmp_path, monkeypatch):
+    monkeypatch.setenv("MATC_CACHE_DIR", str(tmp_path / "c"))
+    monkeypatch.delenv("MATC_NO_CACHE", raising=False)
+    f = write(tmp_path / "a.mat", WARNED)
+    assert [d.code for d in api.lint(str(f), isolated=True, cache=True).diagnostics] == ["W402"]
+    (entry,) = entries(tmp_path / "c")
+    # A planted entry is what the next run reports: proof that it was read.
+    planted = json.loads(entry.read_text())
+    planted[0]["m"] = "from the cache"
+    entry.write_text(json.dumps(planted))
+    assert api.lint(str(f), isolated=True, cache=True).diagnostics[0].message == "from the cache"
+    entry.write_text("{not json")
+    assert api.lint(str(f), isolated=True, cache=True).diagnostics[0].message != "from the cache"
+    write(f, CLEAN)                                  # new content: a new entry
+    assert api.lint(str(f), isolated=True, cache=True).diagnostics == []
+    assert len(entries(tmp_path / "c")) == 2
+
+
+def test_settings_and_suppressions_apply_to_cached_findings(tmp_path, monkeypatch):
+    monkeypatch.setenv("MATC_CACHE_DIR", str(tmp_path / "c"))
+    f = write(tmp_path / "a.mat", WARNED)
+    assert len(api.lint(str(f), isolated=True, cache=True).diagnostics) == 1
+    assert api.lint(str(f), isolated=True, cache=True, ignore=["W402"]).diagnostics == []
+
+
+def test_what_is_never_cached(tmp_path, monkeypatch):
+    monkeypatch.setenv("MATC_CACHE_DIR", str(tmp_path / "c"))
+    write(tmp_path / "lib.mat", "fn half(x) = x * 0.5\n")
+    f = write(tmp_path / "a.mat", 'import "lib.mat"\nmaterial m {\n    output color(front: half(rgb(1, 1, 1)))\n}\n')
+    api.lint(str(f), isolated=True, cache=True)     # it imports: its findings depend on lib.mat
+    api.lint(str(write(tmp_path / "b.mat")), isolated=True)       # the library keeps none unless asked
+    assert entries(tmp_path / "c") == []
+    for r in (cli("lint", "--no-cache", "b.mat", cwd=tmp_path),
+              cli("lint", "b.mat", cwd=tmp_path, env_extra={"MATC_NO_CACHE": "1"})):
+        assert r.returncode == 0 and not (tmp_path / ".matc_cache").exists(), r.stderr
+
+
+def test_an_unwritable_cache_is_no_cache(tmp_path, monkeypatch):
+    blocker = write(tmp_path / "file", "not a directory")
+    monkeypatch.setenv("MATC_CACHE_DIR", str(blocker / "cache"))
+    f = write(tmp_path / "a.mat", WARNED)
+    assert [d.code for d in api.lint(str(f), isolated=True, cache=True).diagnostics] == ["W402"]
+
+
+def test_the_key_holds_name_kind_import_path_and_matc_path(monkeypatch):
+    base = lint_cache.entry_key("a.mat", None, b"x", ())
+    assert len({base, lint_cache.entry_key("./a.mat", None, b"x", ()), lint_cache.entry_key("a.mat", "mat", b"x", ()),
+                lint_cache.entry_key("a.mat", None, b"y", ()), lint_cache.entry_key("a.mat", None, b"x", ("/l",))}) == 5
+    monkeypatch.setenv("MATC_PATH", "/somewhere")
+    assert lint_cache.entry_key("a.mat", None, b"x", ()) != base
+
+
+def test_many_files_linted_in_parallel_read_the_same_as_one_by_one(tmp_path):
+    for i in range(40):
+        write(tmp_path / "many" / f"m{i:02}.mat", WARNED if i % 3 == 0 else CLEAN)
+    whole = cli("lint", "--no-cache", "--isolated", "many", cwd=tmp_path)
+    ones = [cli("lint", "--no-cache", "--isolated", f"many/m{i:02}.mat", cwd=tmp_path).stdout for i in (0, 3)]
+    assert whole.stdout.startswith(ones[0] + ones[1])           # the source lines are shown too
+    assert whole.stderr == "matc lint: 14 warnings in 40 files\n"
