@@ -1,21 +1,30 @@
 #!/usr/bin/env python3
-"""Lint throughput and start-up, as the issue asks: prints numbers, asserts nothing.
+"""Lint speed, as issue 10 asks: prints numbers, asserts nothing.
 
-  python bench/bench_lint.py [--files 1000]
+  python bench/bench_lint.py [--files 1000] [--repeat 9]
 
-1. Generates a corpus of N stdlib-size material files (each a variation of the
-   bundled materials) and times one `matc lint` process over all of them.
-2. Times `matc lint` on one file, as a whole process (best of 7), and the
-   bare interpreter start-up for comparison.
+1. One file, whole process: `matc lint` on marble.mat (cold: --no-cache;
+   warm: its cache entry already there) against `mxvalidate` (MaterialX's
+   validator, `pip install materialx`) on an equivalent MaterialX document,
+   runs interleaved so both see the same machine.  Each figure is the median
+   CPU time (user + system) of the child, which a loaded machine disturbs far
+   less than wall time; the best wall time is printed beside it.
+2. N generated stdlib-size files in one `matc lint DIR` process: cold
+   (--no-cache) and warm (a second run over a filled cache), wall time, with
+   the number of cores.
+3. What the lint path imports: numpy, OpenImageIO, and on a warm run lark.
 """
 from __future__ import annotations
 
 import argparse
 import os
 import random
+import resource
+import shutil
 import statistics
 import subprocess
 import sys
+import sysconfig
 import tempfile
 import time
 from pathlib import Path
@@ -40,48 +49,145 @@ material gen{i} {{
 }}
 '''
 
+# stdlib_materials/marble.mat in MaterialX: uv * 8 -> noise -> a two-colour
+# ramp mixed to white by the noise -> surface colour; noise * 0.02 -> displacement.
+MARBLE_MTLX = '''<?xml version="1.0"?>
+<materialx version="1.39">
+  <nodegraph name="NG_marble">
+    <texcoord name="uv" type="vector2" />
+    <multiply name="uv8" type="vector2">
+      <input name="in1" type="vector2" nodename="uv" />
+      <input name="in2" type="float" value="8.0" />
+    </multiply>
+    <noise2d name="n" type="float">
+      <input name="texcoord" type="vector2" nodename="uv8" />
+    </noise2d>
+    <ramplr name="ramp_low" type="color3">
+      <input name="valuel" type="color3" value="0.10, 0.10, 0.12" />
+      <input name="valuer" type="color3" value="0.85, 0.85, 0.8" />
+      <input name="texcoord" type="vector2" nodename="uv" />
+    </ramplr>
+    <mix name="veins" type="color3">
+      <input name="fg" type="color3" value="1, 1, 1" />
+      <input name="bg" type="color3" nodename="ramp_low" />
+      <input name="mix" type="float" nodename="n" />
+    </mix>
+    <multiply name="disp" type="float">
+      <input name="in1" type="float" nodename="n" />
+      <input name="in2" type="float" value="0.02" />
+    </multiply>
+    <output name="base_color_out" type="color3" nodename="veins" />
+    <output name="disp_out" type="float" nodename="disp" />
+  </nodegraph>
+  <standard_surface name="SR_marble" type="surfaceshader">
+    <input name="base_color" type="color3" nodegraph="NG_marble" output="base_color_out" />
+    <input name="specular_roughness" type="float" value="0.2" />
+  </standard_surface>
+  <displacement name="DS_marble" type="displacementshader">
+    <input name="displacement" type="float" nodegraph="NG_marble" output="disp_out" />
+  </displacement>
+  <surfacematerial name="M_marble" type="material">
+    <input name="surfaceshader" type="surfaceshader" nodename="SR_marble" />
+    <input name="displacementshader" type="displacementshader" nodename="DS_marble" />
+  </surfacematerial>
+</materialx>
+'''
 
-def run(cmd):
+
+def run(cmd, env):
+    """(wall seconds, CPU seconds of the child, the process)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
-    p = subprocess.run(cmd, capture_output=True, text=True)
-    return time.perf_counter() - t, p
+    p = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), p
+
+
+def mxvalidate() -> list[str] | None:
+    script = Path(sysconfig.get_path("scripts")) / "mxvalidate"
+    if script.is_file():
+        return [sys.executable, str(script)]
+    try:
+        import MaterialX  # noqa: F401
+    except ImportError:
+        return None
+    return [sys.executable, "-m", "MaterialX._scripts.mxvalidate"]
+
+
+def one_file(d: Path, env: dict, repeat: int) -> None:
+    mat = d / "marble.mat"
+    shutil.copy(ROOT / "stdlib_materials" / "marble.mat", mat)
+    mtlx = d / "marble.mtlx"
+    mtlx.write_text(MARBLE_MTLX)
+    matc = [sys.executable, "-m", "matc", "lint", "--isolated"]
+    mx = mxvalidate()
+    commands = {"matc lint (cold)": matc + ["--no-cache", str(mat)], "matc lint (warm)": matc + [str(mat)]}
+    if mx:
+        commands["mxvalidate"] = mx + [str(mtlx)]
+    for cmd in commands.values():         # warm the page cache, lark's grammar cache and the lint cache
+        _, _, p = run(cmd, env)
+        if p.returncode != 0 or "not a valid" in p.stdout:
+            print(f"warning: {' '.join(cmd)} exited {p.returncode}: {p.stdout.strip()} {p.stderr.strip()}")
+    times: dict[str, list[tuple[float, float]]] = {k: [] for k in commands}
+    for _ in range(repeat):
+        for k, cmd in commands.items():
+            wall, cpu, _ = run(cmd, env)
+            times[k].append((wall, cpu))
+    cpu = {k: statistics.median(c for _, c in v) for k, v in times.items()}
+    for k, v in times.items():
+        print(f"{k:18} median CPU {cpu[k] * 1000:6.0f} ms, best wall {min(w for w, _ in v) * 1000:6.0f} ms")
+    if mx:
+        for k in ("matc lint (cold)", "matc lint (warm)"):
+            print(f"ratio {k} / mxvalidate: {cpu[k] / cpu['mxvalidate']:.2f} (CPU); target <= 1.0")
+    else:
+        print("mxvalidate: not installed (pip install materialx) - no ratio")
+
+
+def corpus(d: Path, env: dict, n: int) -> None:
+    rnd = random.Random(1)
+    top = d / "corpus"
+    top.mkdir()
+    for i in range(n):
+        (top / f"gen{i:04}.mat").write_text(TEMPLATE.format(
+            i=i, noise=rnd.choice(["perlin", "point", "perlin_signed"]), scale=rnd.randint(2, 16),
+            mode=rnd.choice(["linear", "smooth", "square"]), a=round(rnd.random(), 3), f=round(rnd.random(), 3),
+            g=round(rnd.random(), 3)))
+    matc = [sys.executable, "-m", "matc", "lint", "--isolated"]
+    cold, _, p = run(matc + ["--no-cache", str(top)], env)
+    run(matc + [str(top)], env)          # fills the cache
+    warm, _, q = run(matc + [str(top)], env)
+    print(f"lint {n} files ({os.cpu_count()} cores): cold {cold:.2f} s wall (exit {p.returncode}), "
+          f"warm {warm:.2f} s (exit {q.returncode}); target <= 1 s")
+
+
+def imports(d: Path, env: dict) -> None:
+    probe = ("import sys, runpy; sys.argv = ['matc', 'lint', '--isolated', sys.argv[1]]\n"
+             "try:\n    runpy.run_module('matc', run_name='__main__')\nexcept SystemExit:\n    pass\n"
+             "print(*(int(m in sys.modules) for m in ('numpy', 'OpenImageIO', 'lark')), file=sys.stderr)")
+    got = subprocess.run([sys.executable, "-c", probe, str(d / "marble.mat")], capture_output=True, text=True,
+                         env=env).stderr.split()[-3:]
+    yes = ["no", "yes"]
+    print(f"imported by a warm `matc lint FILE`: numpy {yes[got[0] == '1']}, OpenImageIO {yes[got[1] == '1']}, "
+          f"lark {yes[got[2] == '1']}")
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--files", type=int, default=1000)
+    ap.add_argument("--repeat", type=int, default=9)
     args = ap.parse_args()
-    rnd = random.Random(1)
-    with tempfile.TemporaryDirectory() as d:
-        paths = []
-        for i in range(args.files):
-            p = Path(d) / f"gen{i}.mat"
-            p.write_text(TEMPLATE.format(i=i, noise=rnd.choice(["perlin", "point", "perlin_signed"]),
-                                         scale=rnd.randint(2, 16), mode=rnd.choice(["linear", "smooth", "square"]),
-                                         a=round(rnd.random(), 3), f=round(rnd.random(), 3),
-                                         g=round(rnd.random(), 3)))
-            paths.append(str(p))
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        env = {k: v for k, v in os.environ.items() if k not in ("PYTHONDONTWRITEBYTECODE", "MATC_NO_CACHE")}
+        env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])
+        env["MATC_CACHE_DIR"] = str(d / "cache")
         # Byte-compile matc first, as an installed package is: with
-        # PYTHONDONTWRITEBYTECODE set (it is on these machines) every run would
-        # otherwise recompile the modules it imports.
-        env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
-        subprocess.run([sys.executable, "-m", "compileall", "-q", str(ROOT / "matc")], env=env,
-                       capture_output=True)
-        matc = [sys.executable, "-m", "matc"]
-        run(matc + ["lint", paths[0]])  # warm the grammar cache and the page cache
-        wall, p = run(matc + ["lint", *paths])
-        print(f"lint corpus: {args.files} files in {wall:.2f} s wall "
-              f"({wall / args.files * 1000:.2f} ms/file), exit {p.returncode}; target <= 3 s")
-        one = [run(matc + ["lint", paths[0]])[0] for _ in range(7)]
-        bare = [run([sys.executable, "-c", "pass"])[0] for _ in range(7)]
-        print(f"lint one file: best {min(one) * 1000:.0f} ms, median {statistics.median(one) * 1000:.0f} ms "
-              f"(python -c pass: best {min(bare) * 1000:.0f} ms); target <= 150 ms")
-        imp = subprocess.run([sys.executable, "-c",
-                              "import sys, matc.commands.lint_cmd, matc.compiler;"
-                              "print(int('numpy' in sys.modules), int('OpenImageIO' in sys.modules))"],
-                             capture_output=True, text=True).stdout.split()
-        print(f"numpy imported on the lint path: {'yes' if imp[:1] == ['1'] else 'no'}; "
-              f"OpenImageIO: {'yes' if imp[1:2] == ['1'] else 'no'}")
+        # PYTHONDONTWRITEBYTECODE set every run would recompile what it imports.
+        subprocess.run([sys.executable, "-m", "compileall", "-q", str(ROOT / "matc")], env=env, capture_output=True)
+        one_file(d, env, args.repeat)
+        corpus(d, env, args.files)
+        imports(d, env)
 
 
 if __name__ == "__main__":

@@ -20,19 +20,40 @@ nor OpenImageIO; bake_texture, render_preview and bench load them when called.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Optional, Sequence
+from typing import TYPE_CHECKING, Optional, Sequence
 
 from matc.compiler import compile_paths, emit, lint_paths
 from matc.diagnostics import MatcError, Outcome, exit_status
-from matc.readers.importer import Imported, import_source as import_
 from matc.display import display_path
 from matc.system.inputs import Source, read_text, source_name
 from matc.ir.fragments import Program
-from matc.runtime.render import Baked, Benched, ContextOptions, Previewed, bake_texture, bench, render_preview
 
 __all__ = ["Source", "ContextOptions", "exit_status", "compile", "lint", "fmt", "import_", "bake_texture",
            "render_preview", "bench", "Compiled", "Linted", "Formatted", "Imported", "Baked", "Previewed",
            "Benched"]
+
+if TYPE_CHECKING:       # for readers and type checkers; at run time see __getattr__
+    from matc.readers.importer import Imported, import_source as import_
+    from matc.runtime.render import Baked, Benched, ContextOptions, Previewed, bake_texture, bench, render_preview
+
+#: Defined elsewhere and loaded on first use: ``matc lint`` never pays for
+#: the importer's or the renderer's imports.
+_ELSEWHERE = {"Imported": ("matc.readers.importer", "Imported"),
+              "import_": ("matc.readers.importer", "import_source"),
+              **{n: ("matc.runtime.render", n) for n in ("Baked", "Benched", "ContextOptions", "Previewed",
+                                                          "bake_texture", "bench", "render_preview")}}
+
+
+def __getattr__(name):
+    if name in _ELSEWHERE:
+        import importlib
+        module, attr = _ELSEWHERE[name]
+        return getattr(importlib.import_module(module), attr)
+    raise AttributeError(f"module 'matc.api' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted([*globals(), *_ELSEWHERE])
 
 
 def _sources(sources) -> list:

@@ -173,6 +173,8 @@ def _lint_parallel(jobs, kind, scene, workers) -> Optional[tuple[list, list]]:
 
 def _lint_jobs(jobs, kind, scene) -> tuple[list, list, bool]:
     """(_lint's result, whether it ran in other processes)."""
+    if not jobs and scene is None:
+        return [], [], False        # every input came from the cache: nothing to parse, nothing to import
     workers = min(os.cpu_count() or 1, 8)
     if workers > 1 and len(jobs) >= PARALLEL_LINT_MIN_FILES and not any(j.path == "-" for j in jobs):
         got = _lint_parallel(jobs, kind, scene, workers)
@@ -237,8 +239,7 @@ def lint_paths(paths: Sequence, *, kind: Optional[str] = None, scene=None, overr
         s = configs.for_path(name if not isinstance(p, Source) else "-")
         data = _pre_read(p, kind)
         key = None
-        if cache and isinstance(p, (str, os.PathLike)) and name != "<stdin>" and data is not None \
-                and lint_cache.cacheable(data):
+        if cache and isinstance(p, (str, os.PathLike)) and name != "<stdin>" and data is not None:
             key = lint_cache.entry_key(name, kind, data, s.import_path)
         raw.append(lint_cache.load(lint_cache.cache_dir(s.root), key) if key else None)
         jobs.append(_Job(p, data, s.import_path))
@@ -250,7 +251,8 @@ def lint_paths(paths: Sequence, *, kind: Optional[str] = None, scene=None, overr
     for i, d in zip(misses, got):
         raw[i] = d
         if keys[i]:
-            lint_cache.store(lint_cache.cache_dir(settings[i].root), keys[i], d)
+            lint_cache.store(lint_cache.cache_dir(settings[i].root), keys[i], source_name(jobs[i].path), jobs[i].data,
+                             settings[i].import_path, d)
     failing = False
     missed = set(misses)
     for i, (job, s) in enumerate(zip(jobs, settings)):

@@ -16,7 +16,6 @@ tie ``ignore`` wins, and ``per-file-ignores`` always does.
 """
 from __future__ import annotations
 
-import fnmatch
 import os
 import re
 from dataclasses import dataclass, field, replace
@@ -61,6 +60,7 @@ class Settings:
     def excluded(self, path: str) -> bool:
         """Whether a walk skips ``path``: a pattern without "/" matches any
         of its names below the root, one with "/" the path from the root."""
+        import fnmatch
         rel = self._rel(path)
         names = [n for n in rel.split("/") if n not in ("", ".", "..")]
         for pat in self.exclude + self.extend_exclude:
@@ -104,6 +104,7 @@ def _matches(code: str, selectors) -> bool:
 def _glob(rel: str, pattern: str) -> bool:
     """fnmatch where ``*`` also crosses "/"; a pattern without "/" matches the
     file name, and a leading ``**/`` may match nothing."""
+    import fnmatch
     if "/" not in pattern:
         return fnmatch.fnmatchcase(rel.rsplit("/", 1)[-1], pattern)
     return fnmatch.fnmatchcase(rel, pattern) or (pattern.startswith("**/") and fnmatch.fnmatchcase(rel, pattern[3:]))
@@ -168,8 +169,8 @@ def _config_in(d: str) -> Optional[str]:
                 data = f.read()
         except OSError:
             continue
-        # Only a pyproject.toml that speaks of matc is read as TOML.
-        if b"matc" in data and _table(_parse(p, data), p) is not None:
+        # Only a pyproject.toml that names the table is read as TOML (and its reader imported).
+        if b"tool.matc" in data and _table(_parse(p, data), p) is not None:
             return p
     return None
 

@@ -1,12 +1,17 @@
 """The lint cache: an input's diagnostics, kept by content, in ``.matc_cache``.
 
 An entry is keyed by a hash of everything the diagnostics depend on: the
-input's bytes, its name (spans carry it) and kind, matc's version and code
-(size and time of each of its files, so an edited checkout never reads a
-stale entry), $MATC_PATH and the configuration's import paths.  The
-diagnostics are kept before suppressions and select/ignore are applied, so
-changing those needs no new entry.  A source that imports another is never
-cached: its findings depend on files the key does not hold.
+input's bytes, its name (spans carry it), the current directory and the
+kind, matc's version and code (size and time of each of its files, so an
+edited checkout never reads a stale entry), $MATC_PATH and the
+configuration's import paths.  The diagnostics are kept before suppressions
+and select/ignore are applied, so changing those needs no new entry.
+
+What a source imports is in the entry: every place each import (and each
+import of those) was looked for, with the real path and a hash of the file
+found there or "absent"; an entry is used only while each place still holds
+the same.  A source where some ``import`` word is not followed by a string
+is not cached (its imports cannot be known without parsing it).
 
 Entries are JSON (never pickle: a cache directory is not trusted code),
 each written to a temporary file in the cache directory and renamed into
@@ -16,9 +21,9 @@ be read is a miss, and a cache that cannot be written is no cache.
 from __future__ import annotations
 
 import functools
-import hashlib
 import json
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import Optional
@@ -27,8 +32,17 @@ from matc import __version__
 from matc.diagnostics import Diagnostic, Note, Severity
 from matc.ir.fragments import Span
 
+try:        # blake2b without hashlib: importing hashlib loads OpenSSL, a fifth of a warm run
+    from _blake2 import blake2b
+except ImportError:
+    from hashlib import blake2b
+
 CACHE_DIR_NAME = ".matc_cache"
-_FORMAT = "lint-1"
+_FORMAT = "lint-2"
+# The grammar's import_decl ("import" STRING), comments allowed between; an
+# over-match (a word "import" in a string) only adds a place to check.
+_IMPORT_WORD = re.compile(rb"\bimport\b")
+_IMPORT = re.compile(rb'\bimport\b(?:\s|#[^\n]*)*"((?:[^"\\\n]|\\["\\])*)"')
 
 
 def cache_dir(root: str) -> Path:
@@ -45,7 +59,7 @@ def enabled() -> bool:
 def code_fingerprint() -> str:
     """matc's version and the size and time of every file of its package."""
     top = Path(__file__).resolve().parent
-    h = hashlib.sha256(__version__.encode())
+    h = blake2b(__version__.encode())
     for d, dirs, files in os.walk(top):
         dirs[:] = sorted(x for x in dirs if x != "__pycache__")
         for name in sorted(files):
@@ -55,17 +69,62 @@ def code_fingerprint() -> str:
     return h.hexdigest()
 
 
-def cacheable(data: bytes) -> bool:
-    return b"import" not in data
-
-
 def entry_key(name: str, kind: Optional[str], data: bytes, import_path) -> str:
-    h = hashlib.sha256()
-    for part in (_FORMAT, code_fingerprint(), name, kind or "", os.environ.get("MATC_PATH", ""),
+    h = blake2b()
+    for part in (_FORMAT, code_fingerprint(), name, os.getcwd(), kind or "", os.environ.get("MATC_PATH", ""),
                  "\0".join(import_path)):
         h.update(part.encode("utf-8", "surrogateescape") + b"\0")
-    h.update(hashlib.sha256(data).digest())
+    h.update(blake2b(data).digest())
     return h.hexdigest()
+
+
+def _import_names(data: bytes) -> Optional[list[str]]:
+    """The names a source imports; None when an ``import`` word is not
+    followed by a string."""
+    names = _IMPORT.findall(data)
+    if len(names) != len(_IMPORT_WORD.findall(data)):
+        return None
+    return [re.sub(r'\\(["\\])', r"\1", n.decode("utf-8", "surrogateescape")) for n in names]
+
+
+def _read(path: str) -> tuple[Optional[str], bytes]:
+    """What is at ``path`` (its real path and content hash, or None) and its bytes."""
+    try:
+        with open(path, "rb") as f:
+            data = f.read()
+        return f"{os.path.realpath(path)}\0{blake2b(data).hexdigest()}", data
+    except (OSError, ValueError):
+        return None, b""
+
+
+def _state(path: str) -> Optional[str]:
+    return _read(path)[0]
+
+
+def dependencies(name: str, data: bytes, search: list[str]) -> Optional[list[list]]:
+    """Every [place, state] the imports of ``data`` (the file ``name``) and
+    theirs were looked for in, in the loader's order (beside the importer,
+    then ``search``: the import path, $MATC_PATH, the stdlib); None when
+    they cannot be known."""
+    places: list[list] = []
+    seen: set[str] = set()
+    todo = [(os.path.dirname(name) or ".", data)]
+    while todo:
+        where, text = todo.pop()
+        names = _import_names(text)
+        if names is None:
+            return None
+        for n in names:
+            for d in [where, *search]:
+                p = os.path.join(d, n)
+                state, content = _read(p)
+                places.append([p, state])
+                if state is not None:
+                    if p not in seen:
+                        seen.add(p)
+                        todo.append((os.path.dirname(p), content))
+                    break
+    return places
 
 
 def _span(s: Optional[Span]):
@@ -87,14 +146,26 @@ def _decode(v: dict) -> Diagnostic:
 
 
 def load(directory: Path, key: str) -> Optional[list[Diagnostic]]:
+    """The entry's diagnostics, None when there is none, it cannot be read or
+    an import it depends on has changed."""
     try:
         with open(directory / _FORMAT / f"{key}.json", encoding="utf-8", errors="surrogateescape") as f:
-            return [_decode(v) for v in json.load(f)]
+            entry = json.load(f)
+        if any(_state(p) != state for p, state in entry["deps"]):
+            return None
+        return [_decode(v) for v in entry["diags"]]
     except (OSError, ValueError, KeyError, TypeError):
         return None
 
 
-def store(directory: Path, key: str, diags: list[Diagnostic]) -> None:
+def store(directory: Path, key: str, name: str, data: bytes, import_path, diags: list[Diagnostic]) -> None:
+    """Keep ``diags`` of the file ``name`` holding ``data``, with what it imports."""
+    deps: Optional[list] = []
+    if _IMPORT_WORD.search(data):
+        from matc.frontend.loader import stdlib_dirs   # a miss: the loader is imported already
+        deps = dependencies(name, data, [str(d) for d in stdlib_dirs(import_path)])
+    if deps is None:
+        return
     where = directory / _FORMAT
     try:
         if not where.is_dir():
@@ -102,7 +173,7 @@ def store(directory: Path, key: str, diags: list[Diagnostic]) -> None:
         fd, tmp = tempfile.mkstemp(dir=where, prefix=".tmp-", suffix=".json")
         try:
             with os.fdopen(fd, "w", encoding="utf-8", errors="surrogateescape") as f:
-                json.dump([_encode(d) for d in diags], f)
+                json.dump({"deps": deps, "diags": [_encode(d) for d in diags]}, f)
             os.replace(tmp, where / f"{key}.json")
         except BaseException:
             os.unlink(tmp)

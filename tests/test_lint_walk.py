@@ -133,7 +133,7 @@ def test_the_summary_comes_after_the_report(tmp_path):
 # --------------------------------------------------------------------------- the cache
 
 def entries(cache: Path) -> list[Path]:
-    return sorted((cache / "lint-1").glob("*.json")) if (cache / "lint-1").is_dir() else []
+    return sorted((cache / "lint-2").glob("*.json")) if (cache / "lint-2").is_dir() else []
 
 
 def test_a_warm_run_reads_the_cache_and_says_the_same(tmp_path):
@@ -156,7 +156,7 @@ def test_the_cache_is_keyed_by_content_and_ignores_a_bad_entry(tmp_path, monkeyp
     (entry,) = entries(tmp_path / "c")
     # A planted entry is what the next run reports: proof that it was read.
     planted = json.loads(entry.read_text())
-    planted[0]["m"] = "from the cache"
+    planted["diags"][0]["m"] = "from the cache"
     entry.write_text(json.dumps(planted))
     assert api.lint(str(f), isolated=True, cache=True).diagnostics[0].message == "from the cache"
     entry.write_text("{not json")
@@ -173,11 +173,36 @@ def test_settings_and_suppressions_apply_to_cached_findings(tmp_path, monkeypatc
     assert api.lint(str(f), isolated=True, cache=True, ignore=["W402"]).diagnostics == []
 
 
+def test_an_entry_holds_what_the_source_imports(tmp_path, monkeypatch):
+    monkeypatch.setenv("MATC_CACHE_DIR", str(tmp_path / "c"))
+    lib = write(tmp_path / "shared" / "lib.mat", "fn half(x) = x * 0.5\n")
+    write(tmp_path / "p" / "matc.toml", 'import-path = ["../shared"]\n')
+    f = write(tmp_path / "p" / "a.mat", 'import "lib.mat"\nmaterial m {\n    output color(front: half(rgb(1, 1, 1)))\n}\n')
+
+    def lint():
+        return [d.code for d in api.lint(str(f), cache=True).diagnostics]
+
+    assert lint() == [] and len(entries(tmp_path / "c")) == 1
+    assert lint() == []
+    write(lib, "fn half(x) = x * 0.5\nfn third(x) = x / 0\n")        # the import changed: linted again
+    assert lint() == []
+    write(lib, "fn half(x) = x * \n")
+    assert lint() == ["E100"]
+    write(lib, "fn half(x) = x * 0.5\n")
+    assert lint() == []                                             # the first entry again
+    write(tmp_path / "p" / "lib.mat", "fn nothing(x) = x\n")        # beside the importer: it wins now
+    assert "E106" in lint()
+
+
+def test_a_source_whose_imports_cannot_be_known_is_not_cached(tmp_path, monkeypatch):
+    monkeypatch.setenv("MATC_CACHE_DIR", str(tmp_path / "c"))
+    f = write(tmp_path / "a.mat", "# what we import: nothing\n" + CLEAN)
+    api.lint(str(f), isolated=True, cache=True)
+    assert entries(tmp_path / "c") == []
+
+
 def test_what_is_never_cached(tmp_path, monkeypatch):
     monkeypatch.setenv("MATC_CACHE_DIR", str(tmp_path / "c"))
-    write(tmp_path / "lib.mat", "fn half(x) = x * 0.5\n")
-    f = write(tmp_path / "a.mat", 'import "lib.mat"\nmaterial m {\n    output color(front: half(rgb(1, 1, 1)))\n}\n')
-    api.lint(str(f), isolated=True, cache=True)     # it imports: its findings depend on lib.mat
     api.lint(str(write(tmp_path / "b.mat")), isolated=True)       # the library keeps none unless asked
     assert entries(tmp_path / "c") == []
     for r in (cli("lint", "--no-cache", "b.mat", cwd=tmp_path),
