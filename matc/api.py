@@ -22,7 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Optional, Sequence
 
-from matc.compiler import compile_paths, emit, lint_paths
+from matc.compiler import compile_paths, emit, lint_inputs
 from matc.diagnostics import MatcError, Outcome, exit_status
 from matc.display import display_path
 from matc.system.inputs import Source, read_text, source_name
@@ -155,7 +155,7 @@ def lint(sources, *, input_format: Optional[str] = None, scene=None, select: Opt
     overrides = Overrides(config=config, isolated=isolated, select=tuple(select) if select is not None else None,
                           ignore=tuple(ignore), fail_on=fail_on, exclude=tuple(exclude))
     try:
-        res = lint_paths(_sources(sources), kind=input_format, scene=scene, overrides=overrides, cache=cache)
+        res = lint_inputs(_sources(sources), kind=input_format, scene=scene, overrides=overrides, cache=cache)
     except MatcError as e:          # a broken configuration file (E902)
         return Linted(list(e.diagnostics))
     return Linted(res.diagnostics, res.failing, res.files)

@@ -69,12 +69,21 @@ def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None) -> Co
 
     checks = {p.name for p in PIPELINE if p.kind == "check"}
 
+    from matc.config import Configs
+    from matc.diagnostics import MatcError
+    from matc.system.inputs import source_name
+
     diags: list[Diagnostic] = []
     scene = _scene(scene, diags)
     dumps: list = []
     out: list[Material] = []
+    configs = Configs()
     for p in paths:
-        inp = read_input(p, kind)
+        try:        # the configuration's import-path holds for compile as for lint
+            import_path = configs.for_path(source_name(p) if not isinstance(p, Source) else "-").import_path
+        except MatcError as e:
+            return CompileResult(None, _sorted(list(e.diagnostics)), dumps)
+        inp = read_input(p, kind, import_path=import_path)
         diags += inp.diagnostics
         for m in _select(inp.materials, materials_wanted, inp.path, diags):
             m = _apply_scene(m, scene, diags)
@@ -213,8 +222,13 @@ def _text_of(name: str, kind: Optional[str], data: Optional[bytes]) -> tuple[Opt
         return kind, None
 
 
-def lint_paths(paths: Sequence, *, kind: Optional[str] = None, scene=None, overrides=None,
-               cache: bool = False) -> LintResult:
+def lint_paths(paths: Sequence, *, kind: Optional[str] = None, scene=None) -> list[Diagnostic]:
+    """lint_inputs' diagnostics, with the configuration found for each file."""
+    return lint_inputs(paths, kind=kind, scene=scene).diagnostics
+
+
+def lint_inputs(paths: Sequence, *, kind: Optional[str] = None, scene=None, overrides=None,
+                cache: bool = False) -> LintResult:
     """Every diagnostic for ``paths`` (a directory: the files below it, see
     matc.walk): errors, then what is legal but suspicious (after ``scene``,
     as for compile_paths, when given), less what inline suppressions

@@ -16,10 +16,10 @@ tie ``ignore`` wins, and ``per-file-ignores`` always does.
 """
 from __future__ import annotations
 
+import functools
 import os
 import re
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Optional
 
 from matc.diagnostics import CODES, MatcError, Severity, diag
@@ -58,18 +58,24 @@ class Settings:
         return best_select > best_ignore
 
     def excluded(self, path: str) -> bool:
-        """Whether a walk skips ``path``: a pattern without "/" matches any
-        of its names below the root, one with "/" the path from the root."""
+        """Whether a walk skips the file or directory ``path``: a pattern
+        without "/" matches its name, one with "/" its path from the root.
+        (A walk asks of each directory before entering it, so a name pattern
+        excludes everything below a directory of that name.)"""
+        by_name, by_path = self._exclude_patterns
+        return bool((by_name and by_name.match(os.path.basename(path)))
+                    or (by_path and by_path.match(self._rel(path))))
+
+    @functools.cached_property
+    def _exclude_patterns(self) -> tuple[Optional[re.Pattern], Optional[re.Pattern]]:
+        """The excludes as two regular expressions, made once: a walk asks
+        of every file."""
         import fnmatch
-        rel = self._rel(path)
-        names = [n for n in rel.split("/") if n not in ("", ".", "..")]
-        for pat in self.exclude + self.extend_exclude:
-            if "/" in pat.rstrip("/"):
-                if _glob(rel, pat.rstrip("/")):
-                    return True
-            elif any(fnmatch.fnmatchcase(n, pat.rstrip("/")) for n in names):
-                return True
-        return False
+        pats = [p.rstrip("/") for p in self.exclude + self.extend_exclude if p.rstrip("/")]
+        names = [fnmatch.translate(p) for p in pats if "/" not in p]
+        paths = [fnmatch.translate(q) for p in pats if "/" in p
+                 for q in ([p, p[3:]] if p.startswith("**/") else [p])]
+        return (re.compile("|".join(names)) if names else None, re.compile("|".join(paths)) if paths else None)
 
     @property
     def fail_level(self) -> Optional[Severity]:
@@ -78,7 +84,7 @@ class Settings:
     def _rel(self, path: str) -> str:
         if path in ("-", "<stdin>"):
             return path
-        return Path(os.path.relpath(os.path.abspath(path), self.root)).as_posix()
+        return os.path.relpath(os.path.abspath(path), self.root).replace(os.sep, "/")
 
 
 @dataclass(frozen=True)

@@ -24,13 +24,14 @@ import functools
 import json
 import os
 import re
-import tempfile
+import stat
 from pathlib import Path
 from typing import Optional
 
 from matc import __version__
 from matc.diagnostics import Diagnostic, Note, Severity
 from matc.ir.fragments import Span
+from matc.limits import MAX_TEXT_BYTES
 
 try:        # blake2b without hashlib: importing hashlib loads OpenSSL, a fifth of a warm run
     from _blake2 import blake2b
@@ -38,7 +39,7 @@ except ImportError:
     from hashlib import blake2b
 
 CACHE_DIR_NAME = ".matc_cache"
-_FORMAT = "lint-2"
+_FORMAT = "lint-3"
 # The grammar's import_decl ("import" STRING), comments allowed between; an
 # over-match (a word "import" in a string) only adds a place to check.
 _IMPORT_WORD = re.compile(rb"\bimport\b")
@@ -87,25 +88,47 @@ def _import_names(data: bytes) -> Optional[list[str]]:
     return [re.sub(r'\\(["\\])', r"\1", n.decode("utf-8", "surrogateescape")) for n in names]
 
 
-def _read(path: str) -> tuple[Optional[str], bytes]:
-    """What is at ``path`` (its real path and content hash, or None) and its bytes."""
+def _read(path: str, roots: list[str]) -> tuple[Optional[str], bytes]:
+    """What is at ``path`` (None: nothing) and, for a regular file that the
+    loader may read, its bytes.  As the loader, nothing outside ``roots``
+    (real paths), nothing but a regular file and nothing too large is opened:
+    for those the state is what the loader decides by."""
     try:
-        with open(path, "rb") as f:
-            data = f.read()
-        return f"{os.path.realpath(path)}\0{blake2b(data).hexdigest()}", data
+        st = os.stat(path)
+        real = os.path.realpath(path)
     except (OSError, ValueError):
         return None, b""
+    if not any(_inside(real, r) for r in roots):
+        return f"outside\0{real}", b""
+    if not stat.S_ISREG(st.st_mode) or st.st_size > MAX_TEXT_BYTES:
+        return f"special\0{real}\0{st.st_mode}\0{st.st_size}", b""
+    try:
+        with open(path, "rb") as f:
+            data = f.read(MAX_TEXT_BYTES + 1)
+    except OSError:
+        return f"unreadable\0{real}", b""
+    return f"{real}\0{blake2b(data).hexdigest()}", data
 
 
-def _state(path: str) -> Optional[str]:
-    return _read(path)[0]
+def _inside(real: str, root: str) -> bool:
+    try:
+        return os.path.commonpath([real, root]) == root
+    except ValueError:
+        return False
 
 
-def dependencies(name: str, data: bytes, search: list[str]) -> Optional[list[list]]:
-    """Every [place, state] the imports of ``data`` (the file ``name``) and
-    theirs were looked for in, in the loader's order (beside the importer,
-    then ``search``: the import path, $MATC_PATH, the stdlib); None when
-    they cannot be known."""
+def _roots(name: str, search: list[str]) -> list[str]:
+    """Where the loader reads imports from: the top file's directory and the search path."""
+    return [os.path.realpath(d) for d in [os.path.dirname(name) or ".", *search]]
+
+
+def dependencies(name: str, data: bytes, search: list[str]) -> Optional[list]:
+    """[roots, places]: where imports may be read from, and every [place,
+    state] the imports of ``data`` (the file ``name``) and theirs were
+    looked for in, in the loader's order (beside the importer, then
+    ``search``: the import path, $MATC_PATH, the stdlib); None when they
+    cannot be known."""
+    roots = _roots(name, search)
     places: list[list] = []
     seen: set[str] = set()
     todo = [(os.path.dirname(name) or ".", data)]
@@ -117,14 +140,14 @@ def dependencies(name: str, data: bytes, search: list[str]) -> Optional[list[lis
         for n in names:
             for d in [where, *search]:
                 p = os.path.join(d, n)
-                state, content = _read(p)
+                state, content = _read(p, roots)
                 places.append([p, state])
                 if state is not None:
-                    if p not in seen:
+                    if p not in seen and content:
                         seen.add(p)
                         todo.append((os.path.dirname(p), content))
                     break
-    return places
+    return [roots, places]
 
 
 def _span(s: Optional[Span]):
@@ -151,7 +174,8 @@ def load(directory: Path, key: str) -> Optional[list[Diagnostic]]:
     try:
         with open(directory / _FORMAT / f"{key}.json", encoding="utf-8", errors="surrogateescape") as f:
             entry = json.load(f)
-        if any(_state(p) != state for p, state in entry["deps"]):
+        roots, places = entry["deps"]
+        if any(_read(p, roots)[0] != state for p, state in places):
             return None
         return [_decode(v) for v in entry["diags"]]
     except (OSError, ValueError, KeyError, TypeError):
@@ -160,12 +184,13 @@ def load(directory: Path, key: str) -> Optional[list[Diagnostic]]:
 
 def store(directory: Path, key: str, name: str, data: bytes, import_path, diags: list[Diagnostic]) -> None:
     """Keep ``diags`` of the file ``name`` holding ``data``, with what it imports."""
-    deps: Optional[list] = []
+    deps: Optional[list] = [[], []]
     if _IMPORT_WORD.search(data):
         from matc.frontend.loader import stdlib_dirs   # a miss: the loader is imported already
         deps = dependencies(name, data, [str(d) for d in stdlib_dirs(import_path)])
     if deps is None:
         return
+    import tempfile
     where = directory / _FORMAT
     try:
         if not where.is_dir():

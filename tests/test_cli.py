@@ -525,7 +525,7 @@ def test_lint_one_file_wall_time(capsys):
         print(f"\n[matc lint {MARBLE.name}: {wall * 1000:.0f} ms wall, process start included]")
 
 
-@pytest.mark.parametrize("args", [["lint", MARBLE], ["compile", MARBLE], ["compile", "-t", "json", MARBLE]],
+@pytest.mark.parametrize("args", [["lint", "--no-cache", MARBLE], ["compile", MARBLE], ["compile", "-t", "json", MARBLE]],
                          ids=["lint", "compile-bytes", "compile-json"])
 def test_lint_and_compile_do_not_import_numpy_or_oiio(args):
     """Start-up time: these paths must stay free of the heavy imports."""

@@ -141,6 +141,17 @@ def test_import_path_is_relative_to_the_configuration(tmp_path):
     assert codes(api.lint(str(f))) == []
 
 
+def test_compile_takes_the_import_path_too(tmp_path):
+    write(tmp_path / "shared" / "lib.mat", "fn half(x) = x * 0.5\n")
+    f = write(tmp_path / "proj" / "a.mat", 'import "lib.mat"\nmaterial m {\n    output color(front: half(rgb(1, 1, 1)))\n}\n')
+    assert not api.compile(str(f)).ok
+    write(tmp_path / "proj" / "matc.toml", 'import-path = ["../shared"]\n')
+    assert api.compile(str(f), target="json").ok
+    write(tmp_path / "proj" / "matc.toml", 'import-path = "../shared"\n')
+    res = api.compile(str(f))
+    assert [d.code for d in res.diagnostics] == ["E902"] and res.exit_status() == 2
+
+
 @pytest.mark.parametrize("text, line, col, words", [
     ('select = ["W401"\nignore = []\n', 2, 1, "not valid TOML"),
     ('select = ["W401"]\n\nfail_on = "warning"\n', 3, 1, "unknown key 'fail_on'"),

@@ -64,6 +64,13 @@ def test_excludes_from_the_configuration_and_the_flag(tree):
     assert "node_modules/n.mat" in rel(walk_dir(str(tree), Configs(), []), tree)
 
 
+def test_a_directory_named_on_the_command_line_is_walked_though_excluded(tmp_path):
+    write(tmp_path / "build" / "x.mat")
+    write(tmp_path / "build" / "dist" / "y.mat")
+    got = walk_dir(str(tmp_path / "build"), Configs(Overrides(isolated=True)), [])
+    assert rel(got, tmp_path) == ["build/x.mat"]
+
+
 def test_a_nested_configuration_excludes_below_itself(tree):
     write(tree / "sub" / "matc.toml", 'extend-exclude = ["*.json"]\n')
     assert rel(walk_dir(str(tree), Configs(), []), tree) == ["a.MAT", "b.mat", "z.vml", "sub/deeper/d.bin"]
@@ -133,7 +140,7 @@ def test_the_summary_comes_after_the_report(tmp_path):
 # --------------------------------------------------------------------------- the cache
 
 def entries(cache: Path) -> list[Path]:
-    return sorted((cache / "lint-2").glob("*.json")) if (cache / "lint-2").is_dir() else []
+    return sorted((cache / "lint-3").glob("*.json")) if (cache / "lint-3").is_dir() else []
 
 
 def test_a_warm_run_reads_the_cache_and_says_the_same(tmp_path):
@@ -232,3 +239,33 @@ def test_many_files_linted_in_parallel_read_the_same_as_one_by_one(tmp_path):
     ones = [cli("lint", "--no-cache", "--isolated", f"many/m{i:02}.mat", cwd=tmp_path).stdout for i in (0, 3)]
     assert whole.stdout.startswith(ones[0] + ones[1])           # the source lines are shown too
     assert whole.stderr == "matc lint: 14 warnings in 40 files\n"
+
+
+def test_a_warm_run_imports_neither_the_parser_nor_the_passes(tmp_path):
+    write(tmp_path / "a.mat", WARNED)
+    cli("lint", "a.mat", cwd=tmp_path)
+    r = subprocess.run([sys.executable, "-X", "importtime", "-m", "matc", "lint", "a.mat"], capture_output=True,
+                       text=True, cwd=tmp_path, timeout=120)
+    imported = {line.rsplit("|", 1)[-1].strip() for line in r.stderr.splitlines() if line.startswith("import time:")}
+    assert "matc.cli" in imported and "[W402]" in r.stdout          # the check sees real imports
+    assert not {"lark", "matc.frontend.parser", "matc.passes", "hashlib"} & imported
+
+
+def test_concurrent_runs_share_the_cache(tmp_path):
+    for i in range(6):
+        write(tmp_path / "p" / f"m{i}.mat", WARNED)
+    env = {k: v for k, v in os.environ.items() if k not in ("MATC_DEBUG", "MATC_NO_CACHE", "MATC_CACHE_DIR")}
+    runs = [subprocess.Popen([sys.executable, "-m", "matc", "lint", "--isolated", "p"], cwd=tmp_path, env=env,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(3)]
+    outs = [p.communicate(timeout=120) for p in runs]
+    assert len({o for o, _ in outs}) == 1 and outs[0][0].count("[W402]") == 6
+    assert len(entries(tmp_path / ".matc_cache")) == 6
+    assert not [p for p in (tmp_path / ".matc_cache").rglob(".tmp-*")]
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no FIFOs here")
+def test_a_fifo_in_a_walked_directory_is_refused_not_waited_for(tmp_path):
+    write(tmp_path / "p" / "a.mat")
+    os.mkfifo(tmp_path / "p" / "f.mat")
+    r = cli("lint", "--isolated", "p", cwd=tmp_path)
+    assert r.returncode == 2 and "FIFO" in r.stdout + r.stderr and "[E112]" in r.stdout + r.stderr

@@ -58,7 +58,7 @@ def test_a_fifo_without_a_writer_is_refused_not_waited_for(tmp_path, cmd):
     assert "FIFO" in one_line_e112(r)
 
 
-@pytest.mark.parametrize("cmd", COMMANDS)
+@pytest.mark.parametrize("cmd", [c for c in COMMANDS if c != "lint"])     # lint walks it: test_lint_walk.py
 def test_a_directory_is_refused(tmp_path, cmd):
     r = matc(cmd, tmp_path)
     assert r.returncode == 2
