@@ -185,9 +185,15 @@ def main():
         # Byte-compile matc first, as an installed package is: with
         # PYTHONDONTWRITEBYTECODE set every run would recompile what it imports.
         subprocess.run([sys.executable, "-m", "compileall", "-q", str(ROOT / "matc")], env=env, capture_output=True)
-        one_file(d, env, args.repeat)
-        corpus(d, env, args.files)
-        imports(d, env)
+        # Run from the scratch directory: `python -m matc` looks in the current directory first.
+        here = os.getcwd()
+        os.chdir(d)
+        try:
+            one_file(d, env, args.repeat)
+            corpus(d, env, args.files)
+            imports(d, env)
+        finally:
+            os.chdir(here)
 
 
 if __name__ == "__main__":

@@ -237,16 +237,17 @@ def lint_inputs(paths: Sequence, *, kind: Optional[str] = None, scene=None, over
     in .matc_cache (matc.lint_cache).  Many files are linted on every core;
     the result is the same, in the same order.  A broken configuration
     raises MatcError (E902)."""
-    from matc import lint_cache
     from matc.config import Configs, Overrides, apply_settings
     from matc.report import remember_source
-    from matc.suppress import apply_suppressions
     from matc.system.inputs import Source, source_name
     from matc.walk import expand_inputs
 
     configs = Configs(overrides or Overrides())
     paths, diags = expand_inputs(list(paths), configs)
-    cache = cache and scene is None and lint_cache.enabled()
+    cache = cache and scene is None
+    if cache:
+        from matc import lint_cache
+        cache = lint_cache.enabled()
     jobs, settings, keys, raw = [], [], [], []
     for p in paths:
         name = source_name(p)
@@ -275,7 +276,8 @@ def lint_inputs(paths: Sequence, *, kind: Optional[str] = None, scene=None, over
         if text is not None:
             if i not in missed or elsewhere:    # read_input remembered it only on this process's miss
                 remember_source(name, text)
-            if read_as == "mat":
+            if read_as == "mat" and "matc:" in text:      # only a source with a suppression needs them
+                from matc.suppress import apply_suppressions
                 raw[i] = apply_suppressions(raw[i], text, name)
         f = apply_settings(raw[i], name, s)
         diags += f.diagnostics
