@@ -242,7 +242,8 @@ def test_unwritable_directory(tmp_path):
 
 @pytest.mark.parametrize("cmd", ["compile", "lint"])
 def test_missing_file_and_directory_inputs(tmp_path, cmd):
-    for path in (tmp_path / "missing.mat", tmp_path):
+    # lint walks a directory (tests/test_lint_walk.py); compile reads files only
+    for path in (tmp_path / "missing.mat", tmp_path) if cmd == "compile" else (tmp_path / "missing.mat",):
         r = matc(cmd, path)
         assert r.returncode == 2, err(r)
         assert re.search(rf"cannot read {re.escape(str(path))}: .*\[E112\]", err(r) + r.stdout.decode())
@@ -546,7 +547,7 @@ def test_lint_one_file_wall_time(capsys):
         print(f"\n[matc lint {MARBLE.name}: {wall * 1000:.0f} ms wall, process start included]")
 
 
-@pytest.mark.parametrize("args", [["lint", MARBLE], ["compile", MARBLE], ["compile", "-t", "json", MARBLE]],
+@pytest.mark.parametrize("args", [["lint", "--no-cache", MARBLE], ["compile", MARBLE], ["compile", "-t", "json", MARBLE]],
                          ids=["lint", "compile-bytes", "compile-json"])
 def test_lint_and_compile_do_not_import_numpy_or_oiio(args):
     """Start-up time: these paths must stay free of the heavy imports."""

@@ -1,0 +1,217 @@
+"""The lint cache: an input's diagnostics, kept by content, in ``.matc_cache``.
+
+An entry is keyed by a hash of everything the diagnostics depend on: the
+input's bytes, its name (spans carry it), the current directory and the
+kind, matc's version and code (size and time of each of its files, so an
+edited checkout never reads a stale entry), $MATC_PATH and the
+configuration's import paths.  The diagnostics are kept before suppressions
+and select/ignore are applied, so changing those needs no new entry.
+
+What a source imports is in the entry: every place each import (and each
+import of those) was looked for, with the real path and a hash of the file
+found there or "absent"; an entry is used only while each place still holds
+the same.  A source where some ``import`` word is not followed by a string
+is not cached (its imports cannot be known without parsing it).
+
+Entries are JSON (never pickle: a cache directory is not trusted code),
+each written to a temporary file in the cache directory and renamed into
+place, so concurrent runs see a whole entry or none; any entry that cannot
+be read is a miss, and a cache that cannot be written is no cache.
+"""
+from __future__ import annotations
+
+import functools
+import json
+import os
+import re
+import stat
+from pathlib import Path
+from typing import Optional
+
+from matc import __version__
+from matc.diagnostics import Diagnostic, Note, Severity
+from matc.ir.fragments import Span
+from matc.limits import MAX_TEXT_BYTES
+
+try:        # blake2b without hashlib: importing hashlib loads OpenSSL, a fifth of a warm run
+    from _blake2 import blake2b
+except ImportError:
+    from hashlib import blake2b
+
+CACHE_DIR_NAME = ".matc_cache"
+_FORMAT = "lint-3"
+# The grammar's import_decl ("import" STRING), comments allowed between; an
+# over-match (a word "import" in a string) only adds a place to check.
+_IMPORT_WORD = re.compile(rb"\bimport\b")
+_IMPORT = re.compile(rb'\bimport\b(?:\s|#[^\n]*)*"((?:[^"\\\n]|\\["\\])*)"')
+
+
+def cache_dir(root: str) -> Path:
+    """$MATC_CACHE_DIR, else ``.matc_cache`` in ``root`` (the config file's
+    directory, or the current one)."""
+    return Path(os.environ.get("MATC_CACHE_DIR") or os.path.join(root, CACHE_DIR_NAME))
+
+
+def enabled() -> bool:
+    return not os.environ.get("MATC_NO_CACHE")
+
+
+@functools.lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """matc's version and the size and time of every file of its package."""
+    top = Path(__file__).resolve().parent
+    h = blake2b(__version__.encode())
+    for d, dirs, files in os.walk(top):
+        dirs[:] = sorted(x for x in dirs if x != "__pycache__")
+        for name in sorted(files):
+            if name.endswith((".py", ".lark", ".json", ".mat")):
+                st = os.stat(os.path.join(d, name))
+                h.update(f"{os.path.relpath(os.path.join(d, name), top)}\0{st.st_size}\0{st.st_mtime_ns}\0".encode())
+    return h.hexdigest()
+
+
+def entry_key(name: str, kind: Optional[str], data: bytes, import_path) -> str:
+    h = blake2b()
+    for part in (_FORMAT, code_fingerprint(), name, os.getcwd(), kind or "", os.environ.get("MATC_PATH", ""),
+                 "\0".join(import_path)):
+        h.update(part.encode("utf-8", "surrogateescape") + b"\0")
+    h.update(blake2b(data).digest())
+    return h.hexdigest()
+
+
+def _import_names(data: bytes) -> Optional[list[str]]:
+    """The names a source imports; None when an ``import`` word is not
+    followed by a string."""
+    names = _IMPORT.findall(data)
+    if len(names) != len(_IMPORT_WORD.findall(data)):
+        return None
+    return [re.sub(r'\\(["\\])', r"\1", n.decode("utf-8", "surrogateescape")) for n in names]
+
+
+def _read(path: str, roots: list[str]) -> tuple[Optional[str], bytes]:
+    """What is at ``path`` (None: nothing) and, for a regular file that the
+    loader may read, its bytes.  As the loader, nothing outside ``roots``
+    (real paths), nothing but a regular file and nothing too large is opened:
+    for those the state is what the loader decides by."""
+    try:
+        st = os.stat(path)
+        real = os.path.realpath(path)
+    except (OSError, ValueError):
+        return None, b""
+    if not any(_inside(real, r) for r in roots):
+        return f"outside\0{real}", b""
+    if not stat.S_ISREG(st.st_mode) or st.st_size > MAX_TEXT_BYTES:
+        return f"special\0{real}\0{st.st_mode}\0{st.st_size}", b""
+    try:
+        with open(path, "rb") as f:
+            data = f.read(MAX_TEXT_BYTES + 1)
+    except OSError:
+        return f"unreadable\0{real}", b""
+    return f"{real}\0{blake2b(data).hexdigest()}", data
+
+
+def _inside(real: str, root: str) -> bool:
+    try:
+        return os.path.commonpath([real, root]) == root
+    except ValueError:
+        return False
+
+
+def _roots(name: str, search: list[str]) -> list[str]:
+    """Where the loader reads imports from: the top file's directory and the search path."""
+    return [os.path.realpath(d) for d in [os.path.dirname(name) or ".", *search]]
+
+
+def dependencies(name: str, data: bytes, search: list[str]) -> Optional[list]:
+    """[roots, places]: where imports may be read from, and every [place,
+    state] the imports of ``data`` (the file ``name``) and theirs were
+    looked for in, in the loader's order (beside the importer, then
+    ``search``: the import path, $MATC_PATH, the stdlib); None when they
+    cannot be known."""
+    roots = _roots(name, search)
+    places: list[list] = []
+    seen: set[str] = set()
+    todo = [(os.path.dirname(name) or ".", data)]
+    while todo:
+        where, text = todo.pop()
+        names = _import_names(text)
+        if names is None:
+            return None
+        for n in names:
+            for d in [where, *search]:
+                p = os.path.join(d, n)
+                state, content = _read(p, roots)
+                places.append([p, state])
+                if state is not None:
+                    if p not in seen and content:
+                        seen.add(p)
+                        todo.append((os.path.dirname(p), content))
+                    break
+    return [roots, places]
+
+
+def _span(s: Optional[Span]):
+    return None if s is None else [s.file, s.line, s.col, s.end_line, s.end_col]
+
+
+def _unspan(v) -> Optional[Span]:
+    return None if v is None else Span(*v)
+
+
+def _encode(d: Diagnostic) -> dict:
+    return {"c": d.code, "m": d.message, "s": _span(d.span), "n": [[n.message, _span(n.span)] for n in d.notes],
+            "v": None if d.severity is None else int(d.severity), "x": d.exit_override}
+
+
+def _decode(v: dict) -> Diagnostic:
+    return Diagnostic(v["c"], v["m"], _unspan(v["s"]), tuple(Note(m, _unspan(s)) for m, s in v["n"]),
+                      None if v["v"] is None else Severity(v["v"]), v["x"])
+
+
+def load(directory: Path, key: str) -> Optional[list[Diagnostic]]:
+    """The entry's diagnostics, None when there is none, it cannot be read or
+    an import it depends on has changed."""
+    try:
+        with open(directory / _FORMAT / f"{key}.json", encoding="utf-8", errors="surrogateescape") as f:
+            entry = json.load(f)
+        roots, places = entry["deps"]
+        if any(_read(p, roots)[0] != state for p, state in places):
+            return None
+        return [_decode(v) for v in entry["diags"]]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def store(directory: Path, key: str, name: str, data: bytes, import_path, diags: list[Diagnostic]) -> None:
+    """Keep ``diags`` of the file ``name`` holding ``data``, with what it imports."""
+    deps: Optional[list] = [[], []]
+    if _IMPORT_WORD.search(data):
+        from matc.frontend.loader import stdlib_dirs   # a miss: the loader is imported already
+        deps = dependencies(name, data, [str(d) for d in stdlib_dirs(import_path)])
+    if deps is None:
+        return
+    import tempfile
+    where = directory / _FORMAT
+    try:
+        if not where.is_dir():
+            _make(directory)
+        fd, tmp = tempfile.mkstemp(dir=where, prefix=".tmp-", suffix=".json")
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8", errors="surrogateescape") as f:
+                json.dump({"deps": deps, "diags": [_encode(d) for d in diags]}, f)
+            os.replace(tmp, where / f"{key}.json")
+        except BaseException:
+            os.unlink(tmp)
+            raise
+    except OSError:
+        pass            # a cache that cannot be written is no cache; the run goes on
+
+
+def _make(directory: Path) -> None:
+    (directory / _FORMAT).mkdir(parents=True, exist_ok=True)
+    # As other tools' caches: backup tools and git leave it alone.
+    for name, text in (("CACHEDIR.TAG", "Signature: 8a477f597d28d172789f06886806bc55\n# matc lint cache\n"),
+                       (".gitignore", "*\n")):
+        p = directory / name
+        if not p.exists():
+            p.write_text(text, encoding="ascii")
