@@ -31,6 +31,8 @@ FAIL_ON = {"error": Severity.ERROR, "warning": Severity.WARNING, "note": Severit
 DEFAULT_EXCLUDE = (".git", ".hg", ".svn", ".matc_cache", ".venv", "venv", "node_modules", "__pycache__",
                    "build", "dist", "site-packages")
 _KEYS = ("select", "ignore", "per-file-ignores", "fail-on", "exclude", "extend-exclude", "import-path")
+#: Tables of the same file that other commands read (matc-build(1)'s manifest).
+_OTHER_COMMANDS = ("build",)
 
 
 @dataclass(frozen=True)
@@ -257,8 +259,8 @@ def load_config(path: str) -> Settings:
 
     got: dict = {}
     for key in table:
-        if key not in _KEYS:
-            raise bad(key, f"unknown key '{key}' (known: {', '.join(_KEYS)})")
+        if key not in _KEYS and key not in _OTHER_COMMANDS:
+            raise bad(key, f"unknown key '{key}' (known: {', '.join(_KEYS + _OTHER_COMMANDS)})")
     if "select" in table:
         got["select"] = selectors("select", strings("select"))
     if "ignore" in table:

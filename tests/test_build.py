@@ -198,3 +198,11 @@ def test_ctrl_c_leaves_no_partial_file_and_a_consistent_record(tmp_path):
     res = build(str(lib / "matc.toml"), jobs=2)
     assert res.exit_status() == 0 and len(res.made) + len(res.fresh) == 6
     assert all(file_hash(str(lib / f)) != "missing" for f in rec["outputs"])
+
+
+def test_lint_reads_a_matc_toml_that_holds_a_build_manifest(tmp_path):
+    """One matc.toml holds lint's settings and the [build] table side by side."""
+    lib = _library(tmp_path, 'ignore = ["W401"]\n' + MANIFEST)
+    r = matc("lint", "materials", cwd=lib)
+    assert r.returncode == 0, r.stderr
+    assert build(str(lib / "matc.toml"), dry_run=True).planned
