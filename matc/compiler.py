@@ -117,19 +117,11 @@ def _lint(paths, kind, scene=None) -> list[Diagnostic]:
         for m in inp.materials:
             m = _apply_scene(m, scene, diags)
             _, pd = run_pipeline(m, optimise=False)
-            diags += pd
-            # Suspicions about a graph that is already wrong are noise.
-            if not has_errors(pd) and not has_errors(_within(inp.diagnostics, m)):
-                diags += lint_material(m)
+            # Warnings come with errors: lint says nothing about what stands in
+            # for a failed expression (Material.stand_ins), so what it reports
+            # is independent of the errors.
+            diags += pd + lint_material(m)
     return _sorted(dedupe(diags))
-
-
-def _within(diags, m: Material):
-    s = m.span
-    if s is None:
-        return list(diags)
-    return [d for d in diags if d.span is None or (d.span.file == s.file and
-            (s.line, s.col) <= (d.span.line, d.span.col) <= (s.end_line or 10**9, s.end_col or 10**9))]
 
 
 

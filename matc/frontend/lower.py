@@ -11,6 +11,14 @@ still reported and lint can flag them.
 Functions expand inline.  An argument is lowered at most once per call, the
 first time the body uses it, so ``fn sq(x) = x * x`` makes one fragment for x.
 
+Lowering recovers, so that one run reports every mistake: a binding whose
+expression fails becomes a stand-in fragment (listed in ``Material.failed``) that
+later bindings use without new errors; every argument of a call, both operands
+of an operator and every ramp point and matrix entry are checked even after one
+of them fails; an output keeps the sides that lowered.  Inside a function
+expansion the first error unwinds to the call: an expansion can be exponentially
+larger than its source, and its errors are the function's, reported once.
+
 Where a constant is required (clamp limits, ramp points, matrix entries, light
 falloff, ...), the expression is lowered into a scratch graph and evaluated
 with the shared fragment semantics (matc.semantics.rules), so constants mean exactly
@@ -18,6 +26,7 @@ what the same expression would compute at run time.
 """
 from __future__ import annotations
 
+import bisect
 import difflib
 import math
 from dataclasses import dataclass, field
@@ -33,6 +42,11 @@ from matc.frontend.builtins import (BLEND_SYMBOLS, BUILTINS, CONSTANT_NAMES, ENU
 
 class _Fail(Exception):
     """An error already reported; unwinds to the enclosing binding or output."""
+
+
+#: The name the parser puts where it dropped a broken expression (no source
+#: name can hold '<'): it lowers to a failure that was already reported.
+ERROR_NAME = "<error>"
 
 
 @dataclass
@@ -97,6 +111,9 @@ class MaterialLowering:
         self.state: dict[str, str] = {}                # binding -> "active" | "done"
         self.expanding: set[str] = set()                # bindings being copied into a scratch graph
         self.uses: dict[str, int] = {}
+        self.stand_ins: set[int] = set()
+        self.failed_from: dict[int, int] = {}    # stand-in -> first fragment its expression made
+        self.refs_at: list[tuple[int, str]] = []  # (next fragment id, binding) per reference in the graph
 
     # ------------------------------------------------------------------ driver
     def run(self) -> Optional[ir.Material]:
@@ -124,14 +141,15 @@ class MaterialLowering:
             if name not in self.state and self.uses[name] == 0:
                 try:
                     self.drive(self.lower_binding(name))
-                except _Fail:
+                except _Fail:       # only when the material is too big (E209)
                     pass
         if self.too_big:
             return None
         frags = self.resolve()
         bindings = tuple(ir.Binding(n, self.root_of(n), b.name_span, self.uses[n])
                          for n, b in self.bindings.items() if self.root_of(n) is not None)
-        return ir.Material(self.decl.name, frags, self.decl.span, bindings)
+        return ir.Material(self.decl.name, frags, self.decl.span, bindings, ids_written=False,
+                           failed=self.failed(frags))
 
     def root_of(self, name: str) -> Optional[int]:
         r = self._follow(self.placeholder[name])
@@ -167,11 +185,43 @@ class MaterialLowering:
             self.error("E300", f"cycle: {' -> '.join(names + [names[0]])} (bindings that only name each other)",
                        self.bindings[names[0]].name_span,
                        [Note(f"'{n}' is bound here", self.bindings[n].name_span) for n in names])
+            # What uses the cycle's names is still checked, without new errors.
+            first = self.bindings[names[0]]
+            self.resolved[cycle[0]] = i = self.stand_in(first.expr.span)
+            self.main.fragments[i] = _renamed(self.main.fragments[i], names[0])
         mapping = {pid: self.root_of(n) for n, pid in self.placeholder.items()}
         out = {}
         for i, f in self.main.fragments.items():
             out[i] = ir.remap_refs(f, mapping) if any(r < 0 for r in ir.refs(f)) else f
         return out
+
+    def failed(self, frags: dict) -> frozenset:
+        """Material.failed: the stand-ins, what failed expressions made before
+        they failed (fragments no output or binding reaches) and the bindings
+        they named, so that lint does not call what they used dead."""
+        starts, ends = [], []          # the failed expressions' id ranges, merged
+        for lo, hi in sorted((lo, hi) for hi, lo in self.failed_from.items()):
+            if ends and lo <= ends[-1]:
+                ends[-1] = max(ends[-1], hi)
+            else:
+                starts.append(lo)
+                ends.append(hi)
+
+        def in_failure(i):              # the stand-in ends its range
+            k = bisect.bisect_right(starts, i) - 1
+            return k >= 0 and i <= ends[k]
+
+        todo = [i for i in frags if not in_failure(i)]
+        todo += [r for r in (self.root_of(n) for n in self.bindings) if r is not None]
+        live = set()
+        while todo:
+            i = todo.pop()
+            if i in live or i not in frags:
+                continue
+            live.add(i)
+            todo.extend(ir.refs(frags[i]))
+        named = {self.root_of(n) for at, n in self.refs_at if in_failure(at)}
+        return frozenset(self.stand_ins | {i for i in frags if i not in live} | (named - {None}))
 
     # ------------------------------------------------------------------ errors
     def error(self, code, message, span, notes=()):
@@ -180,6 +230,20 @@ class MaterialLowering:
     def fail(self, code, message, span, notes=()):
         self.error(code, message, span, notes)
         raise _Fail()
+
+    def recovers(self, env: Env) -> bool:
+        """Whether lowering goes on after an error here (see the module's doc)."""
+        return env.params is None and not self.too_big
+
+    def stand_in(self, span: Optional[Span], first: Optional[int] = None) -> int:
+        """A fragment for an expression that failed (its errors are reported);
+        ``first``: the first fragment id that expression made."""
+        nan = math.nan
+        i = self.main.add(ir.Color(nan, nan, nan, span=span))
+        self.stand_ins.add(i)
+        if first is not None:
+            self.failed_from[i] = first
+        return i
 
     def too_many(self, bld: Builder, frag: ir.Fragment):
         """E209 once, where the graph outgrows 16-bit ids; the material is then dropped."""
@@ -193,26 +257,32 @@ class MaterialLowering:
     # ------------------------------------------------------------------ members
     def lower_output(self, out: A.OutputDecl):
         env = Env(None)
-        args = self.bind_args(f"output {out.label}", OUTPUT_PARAMS, out.args, out.span)
+        args, _ = self.bind_args(f"output {out.label}", OUTPUT_PARAMS, out.args, out.span)
         links = {}
         for p in OUTPUT_PARAMS:
             e = args.get(p.name)
+            first = self.main.next_id
             try:
                 links[p.name] = None if e is None else self.drive(self.lower(e, env, self.main))
             except _Fail:     # reported; keep the output so no "no output" error follows
-                links[p.name] = None
+                if self.too_big:
+                    raise
+                links[p.name] = self.stand_in(e.span, first)
         self.main.add(ir.Output(out.label, links["front"], links["back"], span=out.span))
 
     def lower_binding(self, name: str):
         b = self.bindings[name]
         self.state[name] = "active"
         pid = self.placeholder[name]
+        first = self.main.next_id
         try:
             root = yield (b.expr, Env(None), self.main)
         except _Fail:
-            self.resolved[pid] = None
-            self.state[name] = "done"
-            raise
+            if self.too_big:
+                self.resolved[pid] = None
+                self.state[name] = "done"
+                raise
+            root = self.stand_in(b.expr.span, first)
         self.resolved[pid] = root
         self.state[name] = "done"
         if root is not None and root > 0:
@@ -274,8 +344,16 @@ class MaterialLowering:
             m1 = bld.add(ir.Color(-1.0, -1.0, -1.0, span=e.span))
             return bld.add(ir.Blender(ir.BlendType.MULTIPLY, x, m1, None, span=e.span))
         if isinstance(e, A.BinOp):
-            a = yield (e.left, env, bld)
+            failed = False
+            try:
+                a = yield (e.left, env, bld)
+            except _Fail:
+                if not self.recovers(env):
+                    raise
+                failed = True
             b = yield (e.right, env, bld)
+            if failed:
+                raise _Fail()
             return bld.add(ir.Blender(ir.BlendType[BLEND_SYMBOLS[e.op]], a, b, None, span=e.span))
         if isinstance(e, A.Name):
             return (yield from self.lower_name(e, env, bld))
@@ -308,23 +386,23 @@ class MaterialLowering:
         if e.id in CONSTANT_NAMES:
             v = CONSTANT_NAMES[e.id]
             return bld.add(ir.Color(v, v, v, span=e.span))
+        if e.id == ERROR_NAME:
+            raise _Fail()       # the syntax error is reported
         self.undefined(e, env)
 
     def ref_binding(self, e: A.Name, bld: Builder):
         name = e.id
         if not bld.scratch:
             self.uses[name] += 1
+            self.refs_at.append((bld.next_id, name))
             if name not in self.state:
-                try:
-                    yield from self.lower_binding(name)
-                except _Fail:
-                    pass
-            if self.resolved.get(self.placeholder[name], 0) is None:
-                raise _Fail()         # the binding's own error was reported
+                yield from self.lower_binding(name)
             return self.placeholder[name]
         # In a scratch graph (constant evaluation) bindings are copied in.
         if name in bld.scratch_bindings:
             return bld.scratch_bindings[name]
+        if self.resolved.get(self.placeholder[name]) in self.stand_ins:
+            raise _Fail()       # the binding failed, and its errors are reported
         # A binding met again while its own expression is being lowered (in the
         # main graph, or copied into any scratch graph, nested ones included: a
         # ramp point inside a binding evaluated inside another) depends on itself.
@@ -357,12 +435,32 @@ class MaterialLowering:
         if b is None:
             hint = _did_you_mean(e.func, list(BUILTINS) + list(self.scope.fns))
             self.fail("E106", f"'{e.func}' is neither a fragment nor a function{hint}", e.func_span)
+        recover = self.recovers(env)
+        ok = True
         if e.block is not None and not b.block:
-            self.fail("E107", f"{e.func}() takes no {{ ... }} block", e.span)
-        args = self.bind_args(e.func + "()", b.params, e.args, e.span)
+            self.error("E107", f"{e.func}() takes no {{ ... }} block", e.span)
+            ok = False
+        args, bound = self.bind_args(e.func + "()", b.params, e.args, e.span, recover)
+        ok &= bound
         v = {}
         for p in b.params:
-            v[p.name] = yield from self.arg_value(p, args.get(p.name), env, bld, e)
+            if p.name not in args:          # missing, and reported
+                continue
+            try:
+                v[p.name] = yield from self.arg_value(p, args[p.name], env, bld, e)
+            except _Fail:
+                if not recover:
+                    raise
+                ok = False
+        if e.func == "ramp":
+            try:
+                points = yield from self.ramp_points(e, env)
+            except _Fail:
+                if not recover:
+                    raise
+                ok = False
+        if not ok:
+            raise _Fail()
         sp = e.span
         BT = ir.BlendType
         if e.func == "rgb":
@@ -398,7 +496,6 @@ class MaterialLowering:
         if e.func == "matrix":
             return bld.add(ir.Matrix(v["matrix"], v["data"], span=sp))
         if e.func == "ramp":
-            points = yield from self.ramp_points(e, env)
             return bld.add(ir.Ramp(ir.RampType(v["type"]), ir.RampChannel(v["channel"]), v["mapping"],
                                    points, span=sp))
         if e.func == "animation":
@@ -411,10 +508,22 @@ class MaterialLowering:
         if e.block is None:
             self.fail("E107", "ramp() needs its points: ramp(x) { 0.0: rgb(0, 0, 0)  1.0: #ffffff }", e.span)
         pts = []
+        failed = False
         for p in e.block:
-            pos = yield from self.const_number(p.pos, env, "a ramp position")
-            col = yield from self.constant(p.color, env, "a ramp colour")
-            pts.append(ir.RampPoint(pos, *col))
+            try:
+                pos = yield from self.const_number(p.pos, env, "a ramp position")
+            except _Fail:
+                failed = True
+            try:
+                col = yield from self.constant(p.color, env, "a ramp colour")
+            except _Fail:
+                failed = True
+            if failed and not self.recovers(env):
+                raise _Fail()
+            if not failed:
+                pts.append(ir.RampPoint(pos, *col))
+        if failed:
+            raise _Fail()
         return tuple(pts)
 
     def expand(self, fn: A.FnDecl, e: A.Call, env: Env, bld: Builder):
@@ -428,7 +537,9 @@ class MaterialLowering:
         if origin:
             self.scope.used_imports.add(origin)
         params = tuple(Param(n, "frag") for n, _ in fn.params)
-        args = self.bind_args(f"function '{fn.name}'", params, e.args, e.span)
+        args, bound = self.bind_args(f"function '{fn.name}'", params, e.args, e.span, self.recovers(env))
+        if not bound:
+            raise _Fail()
         thunks = {n: Thunk(args[n], env) for n, _ in fn.params}
         first_new = bld.next_id
         root = yield (fn.body, Env(thunks, env.calls + (fn.name,)), bld)
@@ -438,38 +549,57 @@ class MaterialLowering:
             bld.fragments[root] = dataclasses.replace(bld.fragments[root], span=e.span)
         return root
 
-    def bind_args(self, what: str, params: tuple, args: list, span: Span) -> dict:
-        """Match positional and keyword arguments to parameters: name -> expression."""
+    def bind_args(self, what: str, params: tuple, args: list, span: Span, recover: bool = True):
+        """Match positional and keyword arguments to parameters: (name ->
+        expression, whether all matched).  With ``recover``, every mismatch is
+        reported and the arguments that did match are returned (a missing one
+        is left out); without, the first raises _Fail."""
         by_name = {}
         for p in params:
             by_name[p.name] = p
             for a in p.aliases:
                 by_name[a] = p
         out: dict = {}
+        ok = True
+
+        def bad(message, where):
+            nonlocal ok
+            if not recover:
+                self.fail("E107", message, where)
+            self.error("E107", message, where)
+            ok = False
+
         positional = True
         for i, a in enumerate(args):
             if a.keyword is None:
                 if not positional:
-                    self.fail("E107", f"positional argument after a keyword argument in {what}", a.span)
+                    bad(f"positional argument after a keyword argument in {what}", a.span)
+                    continue
                 if i >= len(params):
-                    self.fail("E107", f"{what} takes at most {len(params)} argument"
-                              f"{'s' if len(params) != 1 else ''}, got {len(args)}", a.span)
+                    bad(f"{what} takes at most {len(params)} argument"
+                        f"{'s' if len(params) != 1 else ''}, got {len(args)}", a.span)
+                    break
                 p = params[i]
             else:
                 positional = False
                 p = by_name.get(a.keyword)
                 if p is None:
                     hint = _did_you_mean(a.keyword, list(by_name))
-                    self.fail("E107", f"{what} has no parameter '{a.keyword}'{hint}", a.keyword_span or a.span)
+                    bad(f"{what} has no parameter '{a.keyword}'{hint}", a.keyword_span or a.span)
+                    continue
             if p.name in out:
-                self.fail("E107", f"{what} got '{p.name}' twice", a.span)
+                bad(f"{what} got '{p.name}' twice", a.span)
+                continue
             out[p.name] = a.value
+        dropped = not ok      # an argument that did not match may be the missing one
         for p in params:
             if p.name not in out:
                 if p.default is REQUIRED:
-                    self.fail("E107", f"{what} needs '{p.name}'", span)
+                    if not dropped:
+                        bad(f"{what} needs '{p.name}'", span)
+                    continue
                 out[p.name] = _DEFAULT if p.kind != "frag" or p.default is not None else None
-        return out
+        return out, ok
 
     def arg_value(self, p: Param, e, env: Env, bld: Builder, call: A.Call):
         if e is _DEFAULT:
@@ -518,8 +648,16 @@ class MaterialLowering:
                 self.fail("E107", f"{what} must be a list of 16 numbers (row-major 4x4)"
                           + (f", got {n}" if n is not None else ""), e.span)
             entries = []
+            failed = False
             for x in e.items:
-                entries.append((yield from self.const_number(x, env, "a matrix entry")))
+                try:
+                    entries.append((yield from self.const_number(x, env, "a matrix entry")))
+                except _Fail:
+                    if not self.recovers(env):
+                        raise
+                    failed = True
+            if failed:
+                raise _Fail()
             return tuple(entries)
         raise AssertionError(k)
 

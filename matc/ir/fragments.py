@@ -443,6 +443,14 @@ class Material:
     #: (fragment id, field name) -> where that field's value is, for readers that
     #: know (VML: the field's element), so a finding about one field points at it.
     field_spans: Mapping[tuple[int, str], Span] = field(default_factory=dict, compare=False, repr=False)
+    #: Whether fragment ids are those the input wrote (JSON, protocol bytes, VML),
+    #: so a message can name a fragment by its id; source text has no ids.
+    ids_written: bool = True
+    #: Source whose errors were reported (matc.frontend.lower): the fragments
+    #: that stand in for failed expressions, so that what uses them is still
+    #: checked, and those the expressions made before failing.  Lint counts
+    #: them as used and takes no path through them for a real one.
+    failed: frozenset = frozenset()
 
     def outputs(self) -> list[tuple[int, Output]]:
         return [(i, f) for i, f in self.fragments.items() if isinstance(f, Output)]

@@ -157,7 +157,7 @@ def _alternatives(material: Material) -> list[Diagnostic]:
     out = []
     for fid, f in alts:
         a, b = f.alt_a, f.alt_b
-        if not (is_id(a) and is_id(b) and a in frags and b in frags):
+        if not (is_id(a) and is_id(b) and a in frags and b in frags) or {a, b} & material.failed:
             continue
         if classes.get(a, a) == classes.get(b, b):
             why = "paths A and B compute the same thing"
@@ -213,7 +213,8 @@ def lint_material(material: Material) -> list[Diagnostic]:
     fragment order per rule. Never raises."""
     frags = material.fragments
     out = _unused_bindings(material)
-    alive = live(material)
+    # What failed expressions used is not dead: the errors say what is wrong there.
+    alive = live(material) | reachable(material, material.failed)
     if material.outputs():      # without outputs, E207 already says everything is dead
         out += _dead(material, alive)
     for fid, f in frags.items():
