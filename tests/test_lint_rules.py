@@ -32,8 +32,8 @@ def test_dead_fragments_are_reported_once_per_dead_root():
              4: Clamp(data=3, span=span(4)), 5: Color(0.0, 0.0, 0.0, span=span(5)), 6: Output("color", 1)}
     ds = lint(frags, codes={"W400"})
     assert [d.span for d in ds] == [span(4), span(5)]
-    assert "clamp %4 is not used by any output, nor are the 2 fragments it uses" in ds[0].message
-    assert ds[1].message.startswith("color %5 is not used by any output; remove it")
+    assert "clamp with id 4 is not used by any output, nor are the 2 fragments it uses" in ds[0].message
+    assert ds[1].message.startswith("color with id 5 is not used by any output; remove it")
 
 
 def test_an_unused_binding_is_w401_only_with_everything_under_it():
@@ -54,13 +54,13 @@ def test_a_used_binding_inside_dead_code_is_not_unused():
 
 def test_one_dead_input_is_counted_in_the_singular():
     (d,) = lint({1: View(), 2: Clamp(data=1), 3: Output("color")}, codes={"W400"})
-    assert "clamp %2 is not used by any output, nor is the fragment it uses" in d.message
+    assert "clamp with id 2 is not used by any output, nor is the fragment it uses" in d.message
 
 
 def test_dead_cycles_are_reported_without_a_root():
     frags = {1: Clamp(data=2), 2: Clamp(data=1), 3: View(), 4: Output("color", 3)}
     ds = lint(frags, codes={"W400"})
-    assert len(ds) == 1 and "clamp %1" in ds[0].message
+    assert len(ds) == 1 and "clamp with id 1" in ds[0].message
 
 
 def test_no_output_is_e207s_business():
@@ -106,8 +106,8 @@ def test_alternative_whose_a_needs_nothing_from_the_scene():
              4: Geometry("map_u"), 5: Alternative(3, 4, span=span(5)), 6: Output("color", 5)}
     (d,) = lint(frags)
     assert d.code == "W403" and d.span == span(5)
-    assert "path B can never be chosen" in d.message and "blender %3" in d.message
-    assert d.notes[0].message == "path B is geometry %4"
+    assert "path B can never be chosen" in d.message and "blender with id 3" in d.message
+    assert d.notes[0].message == "path B is geometry with id 4"
 
 
 def test_alternative_whose_a_reads_a_texture_or_layer_is_fine():

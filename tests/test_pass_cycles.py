@@ -46,7 +46,7 @@ def test_three_cycle_named_in_link_order_with_notes():
 def test_self_link():
     m = Material("m", {7: Clamp(data=7, span=span(1)), 8: Output("color", 7)})
     (d,) = detect_cycles(m)
-    assert d.message == "cycle: clamp %7 -> clamp %7 (it links to itself)"
+    assert d.message == "cycle: clamp with id 7 -> clamp with id 7 (it links to itself)"
     assert len(d.notes) == 1
 
 
@@ -59,10 +59,10 @@ def test_each_component_reported_once_and_tangles_list_the_rest():
     })
     ds = detect_cycles(m)
     assert len(ds) == 3
-    assert ds[0].message.startswith("cycle: blender %1 -> blender %2 -> blender %1; also caught in it: blender %3")
+    assert ds[0].message.startswith("cycle: blender with id 1 -> blender with id 2 -> blender with id 1; also caught in it: blender with id 3")
     assert len(ds[0].notes) == 3
-    assert ds[1].message == "cycle: clamp %4 -> clamp %5 -> clamp %4"
-    assert "clamp %6 -> clamp %6" in ds[2].message
+    assert ds[1].message == "cycle: clamp with id 4 -> clamp with id 5 -> clamp with id 4"
+    assert "clamp with id 6 -> clamp with id 6" in ds[2].message
 
 
 def test_dangling_links_are_not_cycles():
@@ -77,8 +77,8 @@ def test_a_long_ring_does_not_recurse_and_is_named_by_its_ends():
     limit = sys.getrecursionlimit()
     (d,) = detect_cycles(Material("ring", frags))
     assert sys.getrecursionlimit() == limit
-    assert d.message.startswith("cycle: clamp %0 -> clamp %1 -> ")
-    assert d.message.endswith(f"clamp %{n - 1} -> clamp %0")
+    assert d.message.startswith("cycle: clamp with id 0 -> clamp with id 1 -> ")
+    assert d.message.endswith(f"clamp with id {n - 1} -> clamp with id 0")
     assert "more) ..." in d.message
     assert len(d.notes) == 65 and d.notes[-1].message == f"... and {n - 64} more fragments"
 

@@ -104,7 +104,7 @@ def test_ramp_point_limits():
 def test_dangling_references():
     ds = validate(mat({1: Clamp(data=55), 2: Output("color", 1, 77)}))
     assert [d.code for d in ds] == ["E206", "E206"]
-    assert "field 'data' links to %55" in ds[0].message and "%77" in ds[1].message
+    assert "field 'data' links to id 55" in ds[0].message and "id 77" in ds[1].message
 
 
 def test_no_output():
@@ -164,8 +164,8 @@ def test_links_to_outputs():
     m = mat({1: Output("color", 100), 2: Clamp(data=1), 3: Output("displacement", 1, 2)})
     ds = [d for d in validate(m) if d.code == "E211"]
     assert len(ds) == 2
-    assert "clamp %2" in ds[0].message and "outputs are roots" in ds[0].message
-    assert "output %3" in ds[1].message and "another output" in ds[1].message
+    assert "clamp with id 2" in ds[0].message and "outputs are roots" in ds[0].message
+    assert "output with id 3" in ds[1].message and "another output" in ds[1].message
     assert CODES["E211"].severity == Severity.ERROR
 
 
@@ -173,7 +173,7 @@ def test_diagnostics_name_the_fragment_and_carry_its_span():
     m = mat({1: Blender(9, 100, 100, name="veins", span=span(12)), 2: Clamp(data=None, span=span(13))})
     a, b = validate(m)
     assert a.message.startswith("blender 'veins': field 'type'") and a.span == span(12)
-    assert b.message.startswith("clamp %2: field 'data'") and b.span == span(13)
+    assert b.message.startswith("clamp with id 2: field 'data'") and b.span == span(13)
 
 
 @pytest.mark.parametrize("junk", [None, "x", 1.5, [1], (), object()])

@@ -48,6 +48,7 @@ from matc.ir.fragments import (BOOL, ENUM, MATRIX16, MAX_FRAGMENTS, NAME, NAME_M
                   RAMP_MAX_POINTS, RAMP_POINTS, REAL, REF, Fragment, Material, Program,
                   RampPoint, Span, refs, wire_fields)
 from matc.passes.validate import ramp_position_problem
+from matc.ir.printer import describe
 
 CMD_NODE_CREATE = 10
 CMD_FRAGMENT_CREATE = 68
@@ -145,9 +146,7 @@ def _frag_span(material: Material, gid: int) -> Optional[Span]:
 
 
 def _describe(material: Material, gid: int) -> str:
-    frag = material.fragments[gid]
-    label = f" ({frag.name})" if frag.name else ""
-    return f"fragment {gid}{label}"
+    return describe(gid, material.fragments[gid], material.ids_written)
 
 
 def ordered_fragments(material: Material) -> list[tuple[int, Fragment]]:

@@ -13,6 +13,12 @@ from typing import Optional, Union
 from matc.ir.fragments import Span
 
 
+#: The name the parser puts where it closed a broken expression at a syntax
+#: error (no source name can hold '<'): lowering takes it for an error that
+#: was already reported.
+ERROR_NAME = "<error>"
+
+
 def join(a: Span, b: Span) -> Span:
     return Span(a.file, a.line, a.col, b.end_line, b.end_col)
 

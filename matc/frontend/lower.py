@@ -37,16 +37,12 @@ from matc.diagnostics import Note, diag
 from matc.ir.fragments import Span
 from matc.semantics.rules import constant_value
 from matc.frontend import ast as A
+from matc.frontend.ast import ERROR_NAME
 from matc.frontend.builtins import (BLEND_SYMBOLS, BUILTINS, CONSTANT_NAMES, ENUM_WORDS, OUTPUT_PARAMS,
                        REQUIRED, Param)
 
 class _Fail(Exception):
     """An error already reported; unwinds to the enclosing binding or output."""
-
-
-#: The name the parser puts where it dropped a broken expression (no source
-#: name can hold '<'): it lowers to a failure that was already reported.
-ERROR_NAME = "<error>"
 
 
 @dataclass
@@ -146,8 +142,10 @@ class MaterialLowering:
         if self.too_big:
             return None
         frags = self.resolve()
+        # A binding the parser made of a placeholder alone is no binding of the author's.
         bindings = tuple(ir.Binding(n, self.root_of(n), b.name_span, self.uses[n])
-                         for n, b in self.bindings.items() if self.root_of(n) is not None)
+                         for n, b in self.bindings.items()
+                         if self.root_of(n) is not None and not _is_placeholder(b.expr))
         return ir.Material(self.decl.name, frags, self.decl.span, bindings, ids_written=False,
                            failed=self.failed(frags))
 
@@ -705,6 +703,10 @@ def _unparen(e):
     while isinstance(e, A.Paren):
         e = e.inner
     return e
+
+
+def _is_placeholder(e) -> bool:
+    return isinstance(e, A.Name) and e.id == ERROR_NAME
 
 
 def _word(e) -> Optional[str]:

@@ -6,9 +6,14 @@ parentheses parse without touching Python's recursion limit.
 
 Syntax errors are recovered from, so that ``matc lint`` can report all of them:
 at an unexpected token, the parser first tries inserting one closing token
-that would let it go on (a forgotten ``)``), and otherwise drops the token.
-An error within a few tokens of the previous one is taken for a consequence of
-it and not reported.
+that would let it go on (a forgotten ``)``).  Before that, a token that starts
+a binding (``name =``), an output, a material, a function or an import ends
+what was broken: the parser closes it with a placeholder operand (ERROR_NAME,
+which lowering takes for an error already reported), a missing '=' and the
+closing brackets it lacks, and goes on from there.  Otherwise the token is
+dropped.  An error
+within a few tokens of the previous one is taken for a consequence of it and
+not reported.
 """
 from __future__ import annotations
 
@@ -35,6 +40,7 @@ from matc.diagnostics import Diagnostic, diag
 from matc.ir.fragments import Span
 from matc.limits import MAX_NESTING
 from matc.frontend import ast as A
+from matc.frontend.ast import ERROR_NAME
 
 GRAMMAR_NAME = "matc.lark"
 
@@ -276,6 +282,78 @@ def _dry_copy(ip):
     return trial
 
 
+_STARTS_ITEM = frozenset({"OUTPUT", "MATERIAL", "FN", "IMPORT"})
+_CLOSERS = ("RPAR", "RSQB", "RBRACE")
+_MOST_FILLERS = 64      # bounds the work per error (brackets nest deeper only in garbage)
+
+
+def _starts_binding(tok: Token, text: str) -> bool:
+    """Whether ``tok`` is a name followed by '=' (comments and blanks between)."""
+    if tok.type != "NAME" or tok.end_pos is None:
+        return False
+    i = tok.end_pos
+    while i < len(text):
+        if text[i].isspace():
+            i += 1
+        elif text[i] == "#":
+            eol = text.find("\n", i)
+            i = len(text) if eol < 0 else eol
+        else:
+            return text[i] == "="
+    return False
+
+
+def _feeds(ip, tokens) -> bool:
+    """Whether ``ip`` takes ``tokens`` now (tried on a copy)."""
+    try:
+        trial = _dry_copy(ip)
+        for tok in tokens:
+            trial.feed_token(tok)
+        return True
+    except UnexpectedInput:
+        return False
+
+
+def _resync(ip, tok: Token, text: str) -> bool:
+    """At a token that starts a new binding, output or item, close what is
+    broken (see the module's doc) and go on from ``tok``; False (``ip``
+    untouched) where that cannot be done."""
+    resume = [tok]
+    trial = _dry_copy(ip)
+    stack = trial.parser_state.value_stack
+    if tok.type == "EQUAL" and stack and isinstance(stack[-1], Token) and stack[-1].type == "NAME":
+        # "a = (1 +  b = 2": the name before '=' starts the next binding.
+        resume.insert(0, stack[-1])
+        trial.parser_state.state_stack.pop()
+        stack.pop()
+    elif not (tok.type in _STARTS_ITEM or _starts_binding(tok, text)):
+        return False
+    states = trial.parser_state.parse_conf.parse_table.states
+    fillers = []
+    for _ in range(_MOST_FILLERS):
+        if _feeds(trial, resume):
+            break
+        here = states[trial.parser_state.position]
+        # No placeholder where a member or an item starts: it would read as a new one.
+        candidates = ([] if {"OUTPUT", "MATERIAL"} & here.keys() else ["NAME", "EQUAL"]) + list(_CLOSERS)
+        for kind in candidates:
+            filler = Token.new_borrow_pos(kind, ERROR_NAME if kind == "NAME" else "", resume[0])
+            if kind in here and _feeds(trial, [filler]):
+                trial.feed_token(filler)
+                fillers.append(filler)
+                break
+        else:
+            return False
+    else:
+        return False
+    if tok is not resume[0]:
+        ip.parser_state.state_stack.pop()
+        ip.parser_state.value_stack.pop()
+    for t in fillers + resume:
+        ip.feed_token(t)
+    return True
+
+
 def _close_all(ip, at: Span) -> bool:
     """At end of file, insert closing tokens until the parse can finish."""
     for _ in range(10000):
@@ -341,7 +419,10 @@ def parse(text: str, file: str = "<input>") -> tuple[Optional[A.Module], list[Di
         state["last_err_pos"] = pos + len(str(tok)) if tok.type != "$END" else pos
         if tok.type == "$END":
             return _close_all(ip, _tok_span(file, tok, text))
-        # Recovery 1: insert the one closing token that makes the parse go on.
+        # Recovery 1: at a token that starts a binding or an item, close what is broken.
+        if _resync(ip, tok, text):
+            return True
+        # Recovery 2: insert the one closing token that makes the parse go on.
         for ins in _INSERTABLE:
             if ins in accepts:
                 trial = _dry_copy(ip)
@@ -358,7 +439,7 @@ def parse(text: str, file: str = "<input>") -> tuple[Optional[A.Module], list[Di
                     continue
         if tok.type == "$END":
             return False
-        return True  # Recovery 2: drop the token.
+        return True  # Recovery 3: drop the token.
 
     parser = _parser()
     _COMMENTS.clear()

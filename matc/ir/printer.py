@@ -30,13 +30,23 @@ def type_name(frag) -> str:
     return t.name.lower() if t is not None and isinstance(frag, Fragment) else "fragment"
 
 
-def describe(fid, frag) -> str:
-    """How messages name a fragment: by its binding when it has one
-    (``blender 'veins'``), else by its graph id (``blender %3``)."""
+def describe(fid, frag, ids_written: bool = True) -> str:
+    """How messages name a fragment, by what the author wrote: its binding
+    when it has one (``blender 'veins'``); else, where the input wrote
+    fragment ids (JSON, protocol bytes, VML: ``Material.ids_written``), the id
+    (``blender with id 3``); else where its expression starts (``blender at
+    4:12``).  Graph ids of lowered source (``%3`` in ``--emit ir``) are never
+    shown: nobody wrote them."""
     name = getattr(frag, "name", None)
+    kind = type_name(frag)
     if isinstance(name, str) and name:
-        return f"{type_name(frag)} '{name}'"
-    return f"{type_name(frag)} %{fid}"
+        return f"{kind} '{name}'"
+    if ids_written:
+        return f"{kind} with id {fid}"
+    span = getattr(frag, "span", None)
+    if span is not None:
+        return f"{kind} at {span.line}:{span.col}"
+    return f"a {kind}"
 
 
 def _real(x) -> str:

@@ -185,7 +185,7 @@ def detect_cycles(material: Material) -> list[Diagnostic]:
         members = set(comp)
         start = min(comp, key=pos.__getitem__)
         cycle = _cycle_through(start, members, succ)
-        names = [describe(fid, frags[fid]) for fid in cycle]
+        names = [describe(fid, frags[fid], material.ids_written) for fid in cycle]
         if len(cycle) == 1:
             message = f"cycle: {names[0]} -> {names[0]} (it links to itself)"
         else:
@@ -193,12 +193,12 @@ def detect_cycles(material: Material) -> list[Diagnostic]:
         on_cycle = set(cycle)
         others = sorted((fid for fid in comp if fid not in on_cycle), key=pos.__getitem__)
         if others:
-            shown = ", ".join(describe(fid, frags[fid]) for fid in others[:8])
+            shown = ", ".join(describe(fid, frags[fid], material.ids_written) for fid in others[:8])
             more = f" and {len(others) - 8} more" if len(others) > 8 else ""
             message += f"; also caught in it: {shown}{more}"
         notes = []
         for fid in (cycle + others)[:_NOTES_AT_MOST]:
-            notes.append(Note(f"{describe(fid, frags[fid])} is on the cycle", frags[fid].span))
+            notes.append(Note(f"{describe(fid, frags[fid], material.ids_written)} is on the cycle", frags[fid].span))
         rest = len(cycle) + len(others) - _NOTES_AT_MOST
         if rest > 0:
             notes.append(Note(f"... and {rest} more fragments"))

@@ -102,7 +102,7 @@ def _dead(material: Material, alive: set[int]) -> list[Diagnostic]:
         n = mark(fid)
         tail = ("" if n == 0 else ", nor is the fragment it uses" if n == 1
                 else f", nor are the {n} fragments it uses")
-        out.append(diag("W400", f"{describe(fid, frags[fid])} is not used by any output{tail}; "
+        out.append(diag("W400", f"{describe(fid, frags[fid], material.ids_written)} is not used by any output{tail}; "
                                 f"remove it, or link it to an output", getattr(frags[fid], "span", None)))
     return out
 
@@ -118,7 +118,7 @@ def _unused_bindings(material: Material) -> list[Diagnostic]:
     return out
 
 
-def _layer_typos(fid, frag, field_spans) -> list[Diagnostic]:
+def _layer_typos(fid, frag, material: Material) -> list[Diagnostic]:
     known = GEOMETRY_LAYERS if isinstance(frag, Geometry) else BITMAP_LAYERS
     out = []
     for field in ("layer_r", "layer_g", "layer_b"):
@@ -127,9 +127,9 @@ def _layer_typos(fid, frag, field_spans) -> list[Diagnostic]:
             continue
         guess = closest_name(name, known)
         if guess is not None:
-            out.append(diag("W402", f"{describe(fid, frag)}: field '{field}' names layer '{name}'; did you "
+            out.append(diag("W402", f"{describe(fid, frag, material.ids_written)}: field '{field}' names layer '{name}'; did you "
                                     f"mean '{guess}'? (layer names must match exactly)",
-                            field_spans.get((fid, field), frag.span)))
+                            material.field_spans.get((fid, field), frag.span)))
     return out
 
 
@@ -162,12 +162,12 @@ def _alternatives(material: Material) -> list[Diagnostic]:
         if classes.get(a, a) == classes.get(b, b):
             why = "paths A and B compute the same thing"
         elif not needs.get(a, True):
-            why = (f"path A ({describe(a, frags[a])}) reads no geometry layer and no texture, so every "
+            why = (f"path A ({describe(a, frags[a], material.ids_written)}) reads no geometry layer and no texture, so every "
                    f"scene can render it")
         else:
             continue
-        out.append(diag("W403", f"{describe(fid, f)}: path B can never be chosen: {why}", f.span,
-                        [Note(f"path B is {describe(b, frags[b])}", frags[b].span)]))
+        out.append(diag("W403", f"{describe(fid, f, material.ids_written)}: path B can never be chosen: {why}",
+                        f.span, [Note(f"path B is {describe(b, frags[b], material.ids_written)}", frags[b].span)]))
     return out
 
 
@@ -178,10 +178,21 @@ def _division(material: Material, fid, f) -> list[Diagnostic]:
     zero = [c for c, v in zip(_CHANNELS, d.rgb) if v == 0.0]
     if not zero:
         return []
-    which = " and ".join(zero)
-    return [diag("W404", f"{describe(fid, f)} divides by {describe(f.data_b, d)}, whose {which} "
-                         f"channel{'s are' if len(zero) > 1 else ' is'} 0; the result there is inf or nan",
-                 f.span, [Note("the divisor is here", d.span)])]
+    what = f"{describe(fid, f, material.ids_written)} divides by"
+    if len(zero) == 3 and not d.name and not material.ids_written:
+        message = f"{what} 0; the result is inf or nan"      # as written: "x / 0"
+    else:
+        which = " and ".join(zero)
+        message = (f"{what} {_divisor(material, f.data_b, d)}, whose {which} "
+                   f"channel{'s are' if len(zero) > 1 else ' is'} 0; the result there is inf or nan")
+    return [diag("W404", message, f.span, [Note("the divisor is here", d.span)])]
+
+
+def _divisor(material: Material, fid, d: Color) -> str:
+    """A constant divisor as the author wrote it: its binding or id, else its value."""
+    if d.name or material.ids_written:
+        return describe(fid, d, material.ids_written)
+    return "rgb(" + ", ".join(str(int(v)) if v.is_integer() else repr(v) for v in d.rgb) + ")"
 
 
 def _outputs(material: Material) -> list[Diagnostic]:
@@ -219,7 +230,7 @@ def lint_material(material: Material) -> list[Diagnostic]:
         out += _dead(material, alive)
     for fid, f in frags.items():
         if isinstance(f, (Geometry, Texture)):
-            out += _layer_typos(fid, f, material.field_spans)
+            out += _layer_typos(fid, f, material)
         elif isinstance(f, Blender) and f.type == BlendType.DIVIDE:
             out += _division(material, fid, f)
     out += _alternatives(material)

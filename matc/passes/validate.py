@@ -122,10 +122,11 @@ def _required_links(frag) -> tuple[str, ...]:
 class _Checker:
     def __init__(self, material: Material):
         self.frags = material.fragments
+        self.ids_written = material.ids_written
         self.out: list[Diagnostic] = []
 
     def report(self, code, fid, frag, text):
-        self.out.append(diag(code, f"{describe(fid, frag)}: {text}", getattr(frag, "span", None)))
+        self.out.append(diag(code, f"{describe(fid, frag, self.ids_written)}: {text}", getattr(frag, "span", None)))
 
     def fragment(self, fid, frag):
         if not is_id(fid):
@@ -215,9 +216,9 @@ class _Checker:
         if not is_id(v):
             self.report("E200", fid, frag, f"{where} must be a fragment id or nothing, not {_show(v)}")
         elif v not in self.frags:
-            self.report("E206", fid, frag, f"{where} links to %{v}, which does not exist")
+            self.report("E206", fid, frag, f"{where} links to id {v}, which no fragment has")
         elif isinstance(self.frags[v], Output):
-            target = describe(v, self.frags[v])
+            target = describe(v, self.frags[v], self.ids_written)
             if isinstance(frag, Output):
                 self.report("E211", fid, frag, f"{where} links to {target}; an output takes a "
                                                f"value, not another output")
