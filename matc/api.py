@@ -59,14 +59,16 @@ def compile(sources, *, target: str = "bytes", optimise: bool = True, emit_ir: b
             input_format: Optional[str] = None, materials: Optional[Sequence[str]] = None, scene=None,
             node_id: int = 0, create_node: bool = False, real64_order: str = "reference",
             glsl_version: str = "450", glsl_form: str = "functions", glsl_output: str = "color",
-            glsl_side: str = "front", interface: bool = False) -> Compiled:
+            glsl_side: str = "front", interface: bool = False, warnings_as_errors: bool = False) -> Compiled:
     """Read, check and optimise ``sources`` (``optimise=False``: -O0, check only)
-    and emit ``target``: "bytes" (Verse protocol), "json" or "glsl".
+    and emit ``target``: "bytes" (Verse protocol), "json" or "glsl".  The
+    diagnostics include lint's warnings; ``warnings_as_errors`` (-W error) makes
+    them errors, so that nothing is emitted while there are any.
     ``scene`` (a scene file or matc.readers.scene.Scene) prunes each material to what it renders; for GLSL
     its context gives the uniforms' initial values.  The other keywords are
     matc-compile(1)'s options of the same names."""
     res = compile_paths(_sources(sources), optimise=optimise, emit_ir=emit_ir, kind=input_format,
-                        materials=materials, scene=scene)
+                        materials=materials, scene=scene, warnings_as_errors=warnings_as_errors)
     got = Compiled(program=res.program, diagnostics=list(res.diagnostics))
     if emit_ir:
         got.output = "".join(f";; {m} after {p}\n{t}\n" for m, p, t in res.ir_dumps).encode("utf-8")

@@ -2,13 +2,14 @@
 -> back-end output.  The CLI is a thin layer over these functions."""
 from __future__ import annotations
 
+import dataclasses
 import os
 
 from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
 from matc.system.deep import run_deep
-from matc.diagnostics import Diagnostic, dedupe, diag, has_errors
+from matc.diagnostics import Diagnostic, Severity, dedupe, diag, has_errors
 from matc.system.inputs import Source, read_input
 from matc.ir.fragments import Material, Program
 
@@ -25,6 +26,11 @@ class CompileResult:
 
 def _sorted(diags):
     return sorted(diags, key=Diagnostic.sort_key)
+
+
+def as_error(d: Diagnostic) -> Diagnostic:
+    """A warning made an error (compile -W error); anything else as it is."""
+    return dataclasses.replace(d, severity=Severity.ERROR) if d.level == Severity.WARNING else d
 
 
 def _select(materials, names: Optional[Sequence[str]], where: str, diags: list):
@@ -63,8 +69,10 @@ def _apply_scene(m: Material, scene, diags: list) -> Material:
     return m
 
 
-def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None) -> CompileResult:
+def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None,
+             warnings_as_errors=False) -> CompileResult:
     from matc.passes import PIPELINE, run_pipeline
+    from matc.passes.lint import lint_material
     from matc.ir.printer import format_material
 
     checks = {p.name for p in PIPELINE if p.kind == "check"}
@@ -87,8 +95,11 @@ def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None) -> Co
                     dumps.append((_m.name, name, format_material(mat)))
 
             m2, pd = run_pipeline(m, optimise=optimise, on_pass=on_pass)
-            diags += pd
+            diags += pd + lint_material(m)      # warnings, as lint reports them
             out.append(m2)
+    diags = dedupe(diags)
+    if warnings_as_errors:
+        diags = [as_error(d) for d in diags]
     ok = not has_errors(diags)
     source = (os.fspath(paths[0]) if not isinstance(paths[0], Source) else paths[0].name) if paths else None
     return CompileResult(Program(tuple(out), source) if ok else None,
@@ -97,12 +108,14 @@ def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None) -> Co
 
 def compile_paths(paths: Sequence[str], *, optimise: bool = True, emit_ir: bool = False,
                   kind: Optional[str] = None, materials: Optional[Sequence[str]] = None,
-                  scene=None) -> CompileResult:
+                  scene=None, warnings_as_errors: bool = False) -> CompileResult:
     """Read, check and optimise every material of ``paths`` ("-" is stdin; a
-    matc.system.inputs.Source is text or bytes given directly).
+    matc.system.inputs.Source is text or bytes given directly), with lint's
+    warnings among the diagnostics (``warnings_as_errors``: as errors, so
+    nothing compiles while there are any).
     ``scene`` (a matc.readers.scene.Scene or a scene file path) first prunes each
     material to what that scene renders (matc.readers.scene.apply_scene)."""
-    return run_deep(_compile, list(paths), optimise, emit_ir, kind, materials, scene)
+    return run_deep(_compile, list(paths), optimise, emit_ir, kind, materials, scene, warnings_as_errors)
 
 
 def _lint(paths, kind, scene=None) -> list[Diagnostic]:

@@ -54,22 +54,28 @@ def _targets():
 @click.option("--scene", type=click.Path(dir_okay=False),
               help="A scene file (JSON, see matc-bake(1)): keep only the outputs, sides and alternative "
                    "paths that scene renders, and check its layers and bitmaps.")
+@click.option("-W", "--warnings", "warnings", type=click.Choice(["show", "error"]), default="show",
+              show_default=True,
+              help="error: treat lint's warnings as errors (exit 1, nothing written), as gcc's -Werror.")
+@click.option("-q", "--quiet", is_flag=True, help="Do not print warnings (errors are always printed).")
 @color_option
 def command(files, target, out, opt, emit_what, node_id, create_node, real64_order, materials,
             input_format, color, glsl_version="450", glsl_form="functions", glsl_output="color",
-            glsl_side="front", interface_out=None, scene=None):
+            glsl_side="front", interface_out=None, scene=None, warnings="show", quiet=False):
     """Compile material FILEs ("-" reads standard input).
 
-    Diagnostics go to standard error.  Exit status: 0 compiled, 1 the input has
-    errors (nothing is written), 2 usage or I/O trouble.
+    Diagnostics go to standard error: errors, and the warnings matc lint
+    reports (-W error makes them errors, --quiet hides them).  Exit status: 0
+    compiled, 1 the input has errors (nothing is written), 2 usage or I/O
+    trouble.
     """
     guard_outputs([out, interface_out], [*files, scene])
     res = api.compile(files, target=target, optimise=opt > 0, emit_ir=emit_what == "ir",
                       input_format=input_kind(input_format), materials=materials, scene=scene, node_id=node_id,
                       create_node=create_node, real64_order=real64_order, glsl_version=glsl_version,
                       glsl_form=glsl_form, glsl_output=glsl_output, glsl_side=glsl_side,
-                      interface=interface_out is not None)
-    show(res.diagnostics, color)
+                      interface=interface_out is not None, warnings_as_errors=warnings == "error")
+    show(res.diagnostics, color, Severity.ERROR if quiet else Severity.NOTE)
     if res.stage == "check" and emit_what != "ir":
         n = sum(1 for d in res.diagnostics if d.level >= Severity.ERROR)
         click.echo(f"matc: {n} error{'s' if n != 1 else ''}; nothing written", err=True)
