@@ -450,79 +450,96 @@ class MaterialLowering:
                 if not recover:
                     raise
                 ok = False
+        points = ()
         if e.func == "ramp":
-            try:
-                points = yield from self.ramp_points(e, env)
-            except _Fail:
-                if not recover:
-                    raise
-                ok = False
-        if not ok:
+            points, good = yield from self.ramp_points(e, env)
+            ok &= good
+        if ok:
+            return self.build(e.func, v, points, e.span, bld)
+        if bld.scratch or not recover:
             raise _Fail()
-        sp = e.span
+        # The call is made with neutral values for what failed, so that the
+        # checks of its other arguments run (a bad noise type and a falloff
+        # of 1.5 are two findings) and what uses it needs no stand-in.
+        for p in b.params:
+            if p.name not in v:
+                v[p.name] = self.stand_in(e.span) if p.kind == "frag" else _neutral(p)
+        i = self.build(e.func, v, points or (ir.RampPoint(0.0, 0.0, 0.0, 0.0),), e.span, bld)
+        self.stand_ins.add(i)
+        return i
+
+    def build(self, func: str, v: dict, points: tuple, sp: Span, bld: Builder) -> int:
+        """The fragment a built-in call makes, from its argument values."""
         BT = ir.BlendType
-        if e.func == "rgb":
+        if func == "rgb":
             return bld.add(ir.Color(v["red"], v["green"], v["blue"], span=sp))
-        if e.func == "light":
+        if func == "light":
             return bld.add(ir.Light(ir.LightType(v["type"]), v["normal_falloff"],
                                     ir.NO_NODE if v["brdf"] is None else v["brdf"],
                                     v["brdf_r"], v["brdf_g"], v["brdf_b"], span=sp))
-        if e.func == "reflection":
+        if func == "reflection":
             return bld.add(ir.Reflection(v["normal_falloff"], span=sp))
-        if e.func == "transparency":
+        if func == "transparency":
             return bld.add(ir.Transparency(v["normal_falloff"], v["refraction_index"], span=sp))
-        if e.func == "volume":
+        if func == "volume":
             return bld.add(ir.Volume(v["diffusion"], *v["color"], span=sp))
-        if e.func == "view":
+        if func == "view":
             return bld.add(ir.View(span=sp))
-        if e.func == "geometry":
+        if func == "geometry":
             return bld.add(ir.Geometry(v["layer_r"], v["layer_g"], v["layer_b"], span=sp))
-        if e.func == "texture":
+        if func == "texture":
             return bld.add(ir.Texture(ir.NO_NODE if v["bitmap"] is None else v["bitmap"], v["layer_r"],
                                       v["layer_g"], v["layer_b"], v["filtered"], v["mapping"], span=sp))
-        if e.func == "noise":
+        if func == "noise":
             return bld.add(ir.Noise(ir.NoiseType(v["type"]), v["mapping"], span=sp))
-        if e.func == "mix":
+        if func == "mix":
             return bld.add(ir.Blender(BT.FADE, v["b"], v["a"], v["t"], span=sp))
-        if e.func == "fade":
+        if func == "fade":
             return bld.add(ir.Blender(BT.FADE, v["data_a"], v["data_b"], v["control"], span=sp))
-        if e.func in ("min", "max"):
-            return bld.add(ir.Clamp(e.func == "min", *v["limit"], v["data"], span=sp))
-        if e.func == "clamp":
+        if func in ("min", "max"):
+            return bld.add(ir.Clamp(func == "min", *v["limit"], v["data"], span=sp))
+        if func == "clamp":
             lo = bld.add(ir.Clamp(True, *v["high"], v["data"], span=sp))
             return bld.add(ir.Clamp(False, *v["low"], lo, span=sp))
-        if e.func == "matrix":
+        if func == "matrix":
             return bld.add(ir.Matrix(v["matrix"], v["data"], span=sp))
-        if e.func == "ramp":
+        if func == "ramp":
             return bld.add(ir.Ramp(ir.RampType(v["type"]), ir.RampChannel(v["channel"]), v["mapping"],
                                    points, span=sp))
-        if e.func == "animation":
+        if func == "animation":
             return bld.add(ir.Animation(v["label"], span=sp))
-        if e.func == "alternative":
+        if func == "alternative":
             return bld.add(ir.Alternative(v["a"], v["b"], span=sp))
-        raise AssertionError(e.func)
+        raise AssertionError(func)
 
     def ramp_points(self, e: A.Call, env):
+        """(the points that lowered, whether all did); the first error raises
+        where lowering does not recover."""
+        recover = self.recovers(env)
         if e.block is None:
-            self.fail("E107", "ramp() needs its points: ramp(x) { 0.0: rgb(0, 0, 0)  1.0: #ffffff }", e.span)
+            message = "ramp() needs its points: ramp(x) { 0.0: rgb(0, 0, 0)  1.0: #ffffff }"
+            if not recover:
+                self.fail("E107", message, e.span)
+            self.error("E107", message, e.span)
+            return (), False
         pts = []
-        failed = False
+        ok = True
         for p in e.block:
+            good = True
             try:
                 pos = yield from self.const_number(p.pos, env, "a ramp position")
             except _Fail:
-                failed = True
+                good = False
             try:
                 col = yield from self.constant(p.color, env, "a ramp colour")
             except _Fail:
-                failed = True
-            if failed and not self.recovers(env):
+                good = False
+            if not good and not recover:
                 raise _Fail()
-            if not failed:
+            if good:
                 pts.append(ir.RampPoint(pos, *col))
-        if failed:
-            raise _Fail()
-        return tuple(pts)
+            ok &= good
+        return tuple(pts), ok
 
     def expand(self, fn: A.FnDecl, e: A.Call, env: Env, bld: Builder):
         if fn.name in env.calls:
@@ -692,6 +709,18 @@ class MaterialLowering:
 
 _DEFAULT = object()
 _LOOP = object()
+
+
+def _neutral(p: Param):
+    """A value for parameter ``p`` that no check objects to, where its
+    argument failed or is missing (its error is reported)."""
+    if p.kind.startswith("enum:"):
+        words = ENUM_WORDS[p.kind[5:]]
+        return words[p.default] if p.default is not REQUIRED else next(iter(words.values()))
+    if p.default is not REQUIRED and p.default is not None:
+        return p.default
+    return {"num": 0.0, "const": (0.0, 0.0, 0.0), "str": "", "bool": True, "node": 0,
+            "list16": ir.IDENTITY16}.get(p.kind)
 
 
 def _renamed(f: ir.Fragment, name: str) -> ir.Fragment:

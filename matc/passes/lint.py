@@ -173,7 +173,7 @@ def _alternatives(material: Material) -> list[Diagnostic]:
 
 def _division(material: Material, fid, f) -> list[Diagnostic]:
     d = material.fragments.get(f.data_b) if is_id(f.data_b) else None
-    if not isinstance(d, Color):
+    if not isinstance(d, Color) or f.data_b in material.failed:    # a failed rgb(): its error says enough
         return []
     zero = [c for c, v in zip(_CHANNELS, d.rgb) if v == 0.0]
     if not zero:
