@@ -237,7 +237,7 @@ def test_cycle_is_refused():
     with pytest.raises(EncodeError) as e:
         encode_material(m, 1)
     assert [d.code for d in e.value.diagnostics] == ["E300"]
-    assert "fragment 1" in e.value.diagnostics[0].message
+    assert "alternative with id 1" in e.value.diagnostics[0].message
 
 
 def test_self_link_is_a_cycle():
