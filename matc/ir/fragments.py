@@ -445,12 +445,12 @@ class Material:
     field_spans: Mapping[tuple[int, str], Span] = field(default_factory=dict, compare=False, repr=False)
     #: Whether fragment ids are those the input wrote (JSON, protocol bytes, VML),
     #: so a message can name a fragment by its id; source text has no ids.
-    ids_written: bool = True
+    ids_written: bool = field(default=True, compare=False)
     #: Source whose errors were reported (matc.frontend.lower): the fragments
     #: that stand in for failed expressions, so that what uses them is still
     #: checked, and those the expressions made before failing.  Lint counts
     #: them as used and takes no path through them for a real one.
-    failed: frozenset = frozenset()
+    failed: frozenset = field(default=frozenset(), compare=False, repr=False)
 
     def outputs(self) -> list[tuple[int, Output]]:
         return [(i, f) for i, f in self.fragments.items() if isinstance(f, Output)]
