@@ -327,15 +327,21 @@ def _starts_binding(tok: Token, text: str) -> bool:
     return False
 
 
+def _dry_copy(ip):
+    """A copy of the interactive parser to change, without copying the syntax
+    tree built so far and without running the tree builder, so the copy shares
+    nothing that it could change."""
+    import copy as _copy
+    trial = ip.copy(deepcopy_values=False)
+    conf = _copy.copy(trial.parser_state.parse_conf)
+    conf.callbacks = {}
+    trial.parser_state.parse_conf = conf
+    return trial
+
+
 def _feeds(ip, tokens) -> bool:
-    """Whether ``ip`` takes ``tokens`` now (tried on a copy)."""
-    try:
-        trial = _dry_copy(ip)
-        for tok in tokens:
-            trial.feed_token(tok)
-        return True
-    except UnexpectedInput:
-        return False
+    """Whether ``ip`` takes ``tokens`` now (asked of the table: no copy)."""
+    return _viable(ip, [tok.type for tok in tokens])
 
 
 def _resync(ip, tok: Token, text: str) -> bool:
@@ -343,15 +349,17 @@ def _resync(ip, tok: Token, text: str) -> bool:
     broken (see the module's doc) and go on from ``tok``; False (``ip``
     untouched) where that cannot be done."""
     resume = [tok]
+    top = ip.parser_state.value_stack
+    name_before = tok.type == "EQUAL" and top and isinstance(top[-1], Token) and top[-1].type == "NAME"
+    if not name_before and not (tok.type in _STARTS_ITEM or _starts_binding(tok, text)):
+        return False                # checked before copying: most errors end here
     trial = _dry_copy(ip)
     stack = trial.parser_state.value_stack
-    if tok.type == "EQUAL" and stack and isinstance(stack[-1], Token) and stack[-1].type == "NAME":
+    if name_before:
         # "a = (1 +  b = 2": the name before '=' starts the next binding.
         resume.insert(0, stack[-1])
         trial.parser_state.state_stack.pop()
         stack.pop()
-    elif not (tok.type in _STARTS_ITEM or _starts_binding(tok, text)):
-        return False
     states = trial.parser_state.parse_conf.parse_table.states
     fillers = []
     for _ in range(_MOST_FILLERS):
