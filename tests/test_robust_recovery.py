@@ -63,3 +63,19 @@ def test_unclosed_brackets_at_end_of_file_close_in_one_pass(tmp_path):
     (tmp_path / "in.mat").write_text(text)
     r = rs.run_forked(["lint", "in.mat"], cwd=tmp_path, timeout=120)
     assert r.status == 1 and "E100" in r.text and "unexpected end of file" in r.text, r.text
+
+
+def test_bench_escapes_a_material_name_from_json(tmp_path):
+    """fuzz seed 300, json #4658: a JSON material named with an OSC title
+    sequence reached bench's table header raw."""
+    import json
+    from matc import api
+    red = api.compile(api.Source("material m { output color(front: rgb(1, 0, 0)) }\n", "m.mat"), target="json")
+    doc = json.loads(red.output)
+    doc["materials"][0]["name"] = "\x1b]0;pwned\x07\u202e"
+    (tmp_path / "m.json").write_text(json.dumps(doc))
+    r = rs.run_forked(["bench", "m.json", "--sizes", "2", "--samples", "1", "--memory", "off",
+                       "--precision", "float32"], cwd=tmp_path, timeout=120)
+    assert r.status == 0, r.text
+    assert b"\x1b" not in r.out and "\u202e".encode() not in r.out
+    assert b"\\x1b]0;pwned\\x07" in r.out

@@ -222,8 +222,10 @@ def _fmt_psnr(x: float) -> str:
 
 def format_table(bench: Bench, file: Optional[str] = None) -> str:
     """The human table: one line per bake, the reference last in each size."""
-    head = (f"matc bench: {bench.material} ({bench.output}, {bench.side})"
-            + (f" from {file}" if file else "")
+    from matc.display import display, display_path
+    # Names come from the input (a JSON or VML file may put anything in them).
+    head = (f"matc bench: {display(bench.material)} ({display(bench.output)}, {bench.side})"
+            + (f" from {display_path(file)}" if file else "")
             + f"; reference: {REFERENCE[0]}, {REFERENCE[1]} samples, path {bench.alternatives[0]}\n")
     cols = ("size", "path", "precision", "samples", "time ms", "Mpt/s", "peak MiB", "max abs err", "PSNR dB")
     lines = [cols]
