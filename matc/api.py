@@ -153,7 +153,7 @@ def lint(sources, *, input_format: Optional[str] = None, scene=None, select: Opt
     matc lint's options of the same names (``isolated``: read no
     configuration file; ``cache``: keep findings in .matc_cache, as the
     command does unless --no-cache)."""
-    from matc.config import Overrides
+    from matc.project.config import Overrides
     overrides = Overrides(config=config, isolated=isolated, select=tuple(select) if select is not None else None,
                           ignore=tuple(ignore), fail_on=fail_on, exclude=tuple(exclude))
     try:

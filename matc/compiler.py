@@ -78,7 +78,7 @@ def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None,
 
     checks = {p.name for p in PIPELINE if p.kind == "check"}
 
-    from matc.config import Configs
+    from matc.project.config import Configs
     from matc.diagnostics import MatcError
     from matc.system.inputs import source_name
 
@@ -238,23 +238,23 @@ def lint_paths(paths: Sequence, *, kind: Optional[str] = None, scene=None) -> li
 def lint_inputs(paths: Sequence, *, kind: Optional[str] = None, scene=None, overrides=None,
                 cache: bool = False) -> LintResult:
     """Every diagnostic for ``paths`` (a directory: the files below it, see
-    matc.walk): errors, then what is legal but suspicious (after ``scene``,
+    matc.project.walk): errors, then what is legal but suspicious (after ``scene``,
     as for compile_paths, when given), less what inline suppressions
-    (matc.suppress) and each file's configuration (matc.config, with the
+    (matc.project.suppress) and each file's configuration (matc.project.config, with the
     command line's ``overrides``) hide.  ``cache``: keep and reuse findings
-    in .matc_cache (matc.lint_cache).  Many files are linted on every core;
+    in .matc_cache (matc.project.cache).  Many files are linted on every core;
     the result is the same, in the same order.  A broken configuration
     raises MatcError (E902)."""
-    from matc.config import Configs, Overrides, apply_settings
+    from matc.project.config import Configs, Overrides, apply_settings
     from matc.report import remember_source
     from matc.system.inputs import Source, source_name
-    from matc.walk import expand_inputs
+    from matc.project.walk import expand_inputs
 
     configs = Configs(overrides or Overrides())
     paths, diags = expand_inputs(list(paths), configs)
     cache = cache and scene is None
     if cache:
-        from matc import lint_cache
+        from matc.project import cache as lint_cache
         cache = lint_cache.enabled()
     jobs, settings, keys, raw = [], [], [], []
     for p in paths:
@@ -285,7 +285,7 @@ def lint_inputs(paths: Sequence, *, kind: Optional[str] = None, scene=None, over
             if i not in missed or elsewhere:    # read_input remembered it only on this process's miss
                 remember_source(name, text)
             if read_as == "mat" and "matc:" in text:      # only a source with a suppression needs them
-                from matc.suppress import apply_suppressions
+                from matc.project.suppress import apply_suppressions
                 raw[i] = apply_suppressions(raw[i], text, name)
         f = apply_settings(raw[i], name, s)
         diags += f.diagnostics

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from matc import api
-from matc.config import Configs, Overrides, Settings, load_config
+from matc.project.config import Configs, Overrides, Settings, load_config
 from matc.diagnostics import MatcError
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -1,4 +1,4 @@
-"""matc lint --fix / --diff and matc.fixes: the fixes findings carry, applied
+"""matc lint --fix / --diff and matc.project.fixes: the fixes findings carry, applied
 as the command line and the language server's code actions apply them."""
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 import matc
-from matc.fixes import Edit, apply_edits, fix_source, fixes_for
+from matc.project.fixes import Edit, apply_edits, fix_source, fixes_for
 
 ROOT = Path(__file__).resolve().parent.parent
 BROKEN = """material m {

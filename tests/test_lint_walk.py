@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 
 from matc import api
-from matc import lint_cache
-from matc.config import Configs, Overrides
-from matc.walk import walk_dir
+from matc.project import cache as lint_cache
+from matc.project.config import Configs, Overrides
+from matc.project.walk import walk_dir
 
 ROOT = Path(__file__).resolve().parent.parent
 WARNED = 'material m {\n    uv = geometry("map_U", "map_v", "")\n    output color(front: uv)\n}\n'

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from matc import api
-from matc.suppress import find_suppressions
+from matc.project.suppress import find_suppressions
 
 ROOT = Path(__file__).resolve().parent.parent
 

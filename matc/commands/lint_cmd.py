@@ -20,7 +20,7 @@ def _selectors(ctx, param, values):
     the option was not given."""
     if not values:
         return None
-    from matc.config import selector_problem
+    from matc.project.config import selector_problem
     got = tuple(s.strip() for v in values for s in v.split(",") if s.strip())
     for s in got:
         problem = selector_problem(s)

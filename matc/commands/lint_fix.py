@@ -1,4 +1,4 @@
-"""matc lint --fix / --diff: apply the fixes diagnostics carry (matc.fixes)."""
+"""matc lint --fix / --diff: apply the fixes diagnostics carry (matc.project.fixes)."""
 from __future__ import annotations
 
 import difflib
@@ -9,7 +9,7 @@ import click
 from matc import api
 from matc.diagnostics import MatcError
 from matc.display import display_path
-from matc.fixes import fix_source
+from matc.project.fixes import fix_source
 from matc.system.inputs import Source, read_text
 
 

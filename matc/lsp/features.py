@@ -428,7 +428,7 @@ _TOP = re.compile(r"^(?:material|fn|import)\b", re.M)
 def _typed_bindings(text: str, scope: A.MaterialDecl) -> list[str]:
     """Names bound in the material's text, read line by line: a material being
     typed may have lost bindings to the parser's recovery."""
-    from matc.fixes import line_starts, offset
+    from matc.project.fixes import line_starts, offset
     a = offset(line_starts(text), text, scope.span.line, 1)
     top = _TOP.search(text, a + 1)
     return _BOUND.findall(text, a, top.start() if top else len(text))

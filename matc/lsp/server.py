@@ -28,7 +28,7 @@ from pygls.uris import to_fs_path
 
 from matc import __version__
 from matc.diagnostics import MatcError, Severity
-from matc.fixes import fixes_for, line_starts
+from matc.project.fixes import fixes_for, line_starts
 from matc.lsp import features as F
 from matc.lsp.index import build_index
 
@@ -143,7 +143,7 @@ def _lint(text: str, path: str) -> list:
 def _on_imports(diags, text: str, path: str) -> list:
     from matc.display import display_path
     from matc.diagnostics import Note
-    from matc.fixes import line_starts
+    from matc.project.fixes import line_starts
     from matc.frontend.loader import resolve_import
     from matc.ir.fragments import Span
     starts = line_starts(text)
@@ -378,7 +378,7 @@ async def code_action(ls: MatcServer, params: T.CodeActionParams):
             actions.append(T.CodeAction(fx.title, kind=T.CodeActionKind.QuickFix, diagnostics=[lsp_diag],
                                         is_preferred=True, edit=T.WorkspaceEdit(changes={uri: edits})))
         if fixes:
-            from matc.fixes import apply_edits
+            from matc.project.fixes import apply_edits
             new = apply_edits(st.text, [e for fx in fixes for e in fx.edits])
             actions.append(T.CodeAction("Fix all matc findings", kind=T.CodeActionKind.SourceFixAll,
                                         edit=T.WorkspaceEdit(changes={uri: [T.TextEdit(_whole(st), new)]})))

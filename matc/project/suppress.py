@@ -4,7 +4,7 @@ in a comment hides those codes' diagnostics that start on the comment's line.
 A suppression names its codes: a bare ``# matc: ignore`` hides nothing
 (hiding every present and future finding of a line is how real mistakes get
 past review).  Only warnings and notes can be hidden, as in the
-configuration (matc.config).  A code that hides nothing on its line, an
+configuration (matc.project.config).  A code that hides nothing on its line, an
 unknown code, an error code and a bare suppression are each reported as
 W990; not in a file with errors, where the lint rules may not have run.
 """

@@ -59,7 +59,7 @@ def enabled() -> bool:
 @functools.lru_cache(maxsize=1)
 def code_fingerprint() -> str:
     """matc's version and the size and time of every file of its package."""
-    top = Path(__file__).resolve().parent
+    top = Path(__file__).resolve().parent.parent      # the matc package
     h = blake2b(__version__.encode())
     for d, dirs, files in os.walk(top):
         dirs[:] = sorted(x for x in dirs if x != "__pycache__")

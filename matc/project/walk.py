@@ -2,7 +2,7 @@
 an input kind, in a deterministic order.
 
 Hidden files and directories (a name starting with ".") and what the
-configuration excludes (matc.config: ``exclude``, ``extend-exclude``,
+configuration excludes (matc.project.config: ``exclude``, ``extend-exclude``,
 ``--exclude``; each directory by its own closest configuration) are skipped.
 Symbolic links to directories are not followed, so a walk never leaves the
 tree or loops; a symbolic link to a file is read like the file.  A file named
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import os
 
-from matc.config import Configs
+from matc.project.config import Configs
 from matc.diagnostics import diag
 from matc.display import display_path
 
