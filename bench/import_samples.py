@@ -16,7 +16,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from matc.backends.decompile import decompile, same_graph          # noqa: E402
+from matc.backends.decompile import decompile          # noqa: E402
+from matc.ir.graph import same_graph          # noqa: E402
 from matc.frontend.loader import load_source              # noqa: E402
 from matc.readers.vml import load_vml_scene              # noqa: E402
 from matc.passes import run_pipeline                      # noqa: E402

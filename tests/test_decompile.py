@@ -8,7 +8,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 from matc.ir import fragments as ir
-from matc.backends.decompile import (color_text, decompile, decompile_material, number_text, same_graph, spellable)
+from matc.backends.decompile import color_text, decompile, decompile_material, number_text, spellable
+from matc.ir.graph import same_graph
 from matc.frontend.format import format_source
 from matc.frontend.loader import load_source
 from matc.passes import run_pipeline

@@ -9,7 +9,7 @@ from hypothesis import given, settings, strategies as st
 
 from matc.ir.fragments import Blender, BlendType, Clamp, Color, Material, Output, Span
 from matc.passes import detect_cycles
-from matc.passes.cycles import strongly_connected, successors, topological_order
+from matc.ir.graph import strongly_connected, successors, topological_order
 
 FIXTURE = Path(__file__).parent / "fixtures" / "passes" / "cycles.txt"
 
@@ -86,7 +86,7 @@ def test_a_long_ring_does_not_recurse_and_is_named_by_its_ends():
 def test_topological_order_puts_inputs_first_and_skips_cycles():
     m = Material("m", {5: add(3, 4), 3: Color(0.0, 0.0, 0.0), 4: add(3, 3), 6: Clamp(data=7), 7: Clamp(data=6),
                        8: Clamp(data=6), 9: Output("color", 5)})
-    order = topological_order(m)
+    order = topological_order(successors(m))
     assert order == [3, 4, 5, 9]
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 from matc.ir.fragments import Binding, Blender, BlendType, Clamp, Color, Geometry, Material, Output, Span, View
 from matc.ir.printer import format_material
 from matc.passes import prune_dead
-from matc.passes.prune import live, reachable
+from matc.ir.graph import live, reachable, successors
 
 FIXTURE = Path(__file__).parent / "fixtures" / "passes" / "prune.ir"
 
@@ -46,7 +46,7 @@ def test_no_output_means_nothing_is_live():
 def test_dangling_links_and_cycles_do_not_break_reachability():
     m = Material("m", {1: Clamp(data=2), 2: Clamp(data=1), 3: Clamp(data=77), 4: Output("color", 1, 3)})
     assert live(m) == {1, 2, 3, 4}
-    assert reachable(m, [2, 55]) == {1, 2}
+    assert reachable(successors(m), [2, 55]) == {1, 2}
 
 
 def test_a_deep_chain_is_walked_without_recursion():

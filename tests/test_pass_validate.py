@@ -220,5 +220,5 @@ def test_o0_runs_only_the_checks():
     m = mat({1: Color(1.0, 1.0, 1.0), 2: Color(1.0, 1.0, 1.0)})   # dead and duplicate: O1 would drop them
     seen = []
     out, ds = run_pipeline(m, optimise=False, on_pass=lambda name, mm: seen.append(name))
-    assert out is m and ds == [] and seen == ["validate", "detect-cycles"]
+    assert out == m and out.checked and ds == [] and seen == ["validate", "detect-cycles"]
     assert list(run_pipeline(m)[0].fragments) == [100, 101]

@@ -11,7 +11,8 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from matc.ir import fragments as ir
 from matc.compiler import lint_paths
-from matc.backends.decompile import decompile, same_graph
+from matc.backends.decompile import decompile
+from matc.ir.graph import same_graph
 from matc.frontend.loader import load_source
 from matc.readers.vml import load_vml, load_vml_scene, read_real
 

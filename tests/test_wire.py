@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from matc.backends.wire import (Command, EncodeError, check_material, encode_material,
+from matc.passes import writable_problems
+from matc.backends.wire import (Command, EncodeError, encode_material,
                                 encode_program, format_commands, material_commands,
                                 ordered_fragments, pack_real64, program_commands, wire_ids)
 from matc.diagnostics import MatcError
@@ -169,7 +170,7 @@ def test_string_of_16_bytes_is_refused():
     with pytest.raises(EncodeError) as e:
         one(Animation("abcdefghijklmnop"))
     (d,) = e.value.diagnostics
-    assert d.code == "E202" and "16 bytes" in d.message and "animation.label" in d.message
+    assert d.code == "E202" and "16 bytes" in d.message and "animation %0: field 'label'" in d.message
 
 
 def test_nul_and_unencodable_strings_are_refused():
@@ -237,7 +238,7 @@ def test_cycle_is_refused():
     with pytest.raises(EncodeError) as e:
         encode_material(m, 1)
     assert [d.code for d in e.value.diagnostics] == ["E300"]
-    assert "fragment 1" in e.value.diagnostics[0].message
+    assert "alternative %1" in e.value.diagnostics[0].message
 
 
 def test_self_link_is_a_cycle():
@@ -307,16 +308,16 @@ def test_all_problems_are_reported_at_once():
         encode_material(m, 1)
     assert sorted(d.code for d in e.value.diagnostics) == ["E201", "E202", "E206"]
     assert isinstance(e.value, ValueError) and isinstance(e.value, MatcError)
-    assert check_material(m) == list(e.value.diagnostics)
+    assert writable_problems(m) == list(e.value.diagnostics)
 
 
 def test_too_many_fragments():
     m = Material("m", {i: View() for i in range(0xFFFF)})
-    assert [d.code for d in check_material(m)] == ["E209"]
+    assert [d.code for d in writable_problems(m)] == ["E209"]
 
 
 def test_check_material_is_empty_for_sendable():
-    assert check_material(Material("m", {0: Output("color", None)})) == []
+    assert writable_problems(Material("m", {0: Output("color", None)})) == []
 
 
 # --------------------------------------------------------------------------- golden dumps

@@ -1,6 +1,6 @@
 """Fragment graphs -> idiomatic matc source that compiles back to the same graph.
 
-"The same graph" means equal up to renumbering (``same_graph``), fragment for
+"The same graph" means equal up to renumbering (``matc.ir.graph.same_graph``), fragment for
 fragment and link for link, *without* optimisation: every construct written
 here lowers 1:1 to the fragments it came from (see matc/frontend/lower.py):
 
@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from typing import Iterable, Optional, Sequence
 
 from matc.ir import fragments as ir
+from matc.ir import graph
 from matc.diagnostics import Diagnostic, diag
 from matc.display import display, unsafe
 from matc.frontend.builtins import BUILTINS, CANONICAL_WORDS, CONSTANT_NAMES, ENUM_WORDS
@@ -118,126 +119,6 @@ def ident(name: str, fallback: str = "m") -> str:
     if out in _KEYWORDS:
         out += "_"
     return out
-
-
-# --------------------------------------------------------------------------- graph comparison
-
-
-def _signature(f: ir.Fragment) -> tuple:
-    """fragment_key without the links (which are compared structurally)."""
-    masked = {n: None for n in ir.ref_fields(f)}
-    import dataclasses
-    return ir.fragment_key(dataclasses.replace(f, **masked)) if masked else ir.fragment_key(f)
-
-
-def same_graph(a: ir.Material, b: ir.Material) -> bool:
-    """Whether two materials hold the same fragments linked the same way, up to
-    renumbering: an isomorphism that keeps every fragment's fields (floats by
-    bit pattern, as fragment_key) and every link, field by field.  Links that
-    name no fragment of their graph count as one kind of "dangling" value."""
-    fa, fb = dict(a.fragments), dict(b.fragments)
-    if len(fa) != len(fb):
-        return False
-    nodes = [("a", i) for i in fa] + [("b", i) for i in fb]
-    frag = {("a", i): f for i, f in fa.items()} | {("b", i): f for i, f in fb.items()}
-    graph = {"a": fa, "b": fb}
-
-    def targets(n):
-        g, _ = n
-        out = []
-        for name in ir.ref_fields(frag[n]):
-            r = getattr(frag[n], name)
-            out.append(None if r is None else ((g, r) if r in graph[g] else "dangling"))
-        return out
-
-    tgt = {n: targets(n) for n in nodes}
-    color = _refined_colors(nodes, frag, tgt)
-    count: dict = {}
-    for n in nodes:
-        k = (n[0], color[n])
-        count[k] = count.get(k, 0) + 1
-    if any(count.get(("b", c), 0) != v for (g, c), v in count.items() if g == "a"):
-        return False
-    users: dict = {n: [] for n in nodes}
-    for n in nodes:
-        for k, t in enumerate(tgt[n]):
-            if t is not None and t != "dangling":
-                users[t].append((n, k))
-    by_color: dict = {}
-    for n in nodes:
-        if n[0] == "b":
-            by_color.setdefault(color[n], []).append(n)
-    order = [n for n in nodes if n[0] == "a"]
-    mapping: dict = {}
-    used: set = set()
-
-    def consistent(x, y) -> bool:
-        for tx, ty in zip(tgt[x], tgt[y]):
-            if (tx is None) != (ty is None) or (tx == "dangling") != (ty == "dangling"):
-                return False
-            if tx is not None and tx != "dangling" and tx in mapping and mapping[tx] != ty:
-                return False
-            if tx == x and ty != y:
-                return False
-        for (u, k) in users[x]:
-            if u in mapping and tgt[mapping[u]][k] != y:
-                return False
-        return True
-
-    # Iterative backtracking: one candidate iterator per assigned node.
-    stack: list = []
-    i = 0
-    while i < len(order):
-        x = order[i]
-        if len(stack) <= i:
-            stack.append(iter(by_color.get(color[x], [])))
-        for y in stack[i]:
-            if y not in used and consistent(x, y):
-                mapping[x] = y
-                used.add(y)
-                i += 1
-                break
-        else:
-            stack.pop()
-            i -= 1
-            if i < 0:
-                return False
-            prev = order[i]
-            used.discard(mapping.pop(prev))
-    return True
-
-
-def _refined_colors(nodes, frag, tgt) -> dict:
-    """Colour refinement by outgoing links: nodes get the same colour when their
-    fields and what they link to, link by link and all the way down, are the
-    same.  One strongly connected component at a time, dependencies first, so
-    an acyclic graph (every graph that is not in error) is coloured in one pass
-    however deep it is; only the members of a cycle are refined round by round,
-    among themselves (a global round-by-round refinement would take as many
-    rounds as the graph is deep: quadratic)."""
-    from matc.passes.cycles import strongly_connected
-    succ = {n: [t for t in tgt[n] if t is not None and t != "dangling"] for n in nodes}
-    intern: dict = {}
-    color: dict = {}
-
-    def key(n, local):
-        return tuple(t if t is None or t == "dangling" else color[t] if t in color else local[t]
-                     for t in tgt[n])
-
-    for comp in strongly_connected(succ):
-        n = comp[0]
-        if len(comp) == 1 and n not in succ[n]:
-            color[n] = intern.setdefault(("dag", _signature(frag[n]), key(n, None)), len(intern))
-            continue
-        local = {n: intern.setdefault(("s", _signature(frag[n])), len(intern)) for n in comp}
-        for _ in range(len(comp)):
-            new = {n: intern.setdefault(("r", local[n], key(n, local)), len(intern)) for n in comp}
-            stable = len(set(new.values())) == len(set(local.values()))
-            local = new
-            if stable:
-                break
-        color.update(local)
-    return color
 
 
 # --------------------------------------------------------------------------- enumerations
@@ -378,7 +259,9 @@ class _Decompiler:
             if r is not None:
                 uses[r] += 1
         self.uses = uses
-        cyclic = _cyclic(self.frags, self.links)
+        succ = _succ(self.frags, self.links)
+        cyclic = graph.cyclic(succ)
+        self.order = graph.topological_order(succ, break_cycles=True)
         # A binding for: what is used more than once, never, or on a cycle (the
         # language needs one); what the source named (the author's structure, kept);
         # ramps and matrices (their blocks and rows read better on their own).
@@ -422,7 +305,7 @@ class _Decompiler:
     def limit_depth(self):
         """Bind subexpressions that would nest deeper than MAX_INLINE_DEPTH."""
         height: dict = {}
-        for i in _topo(self.frags, self.links):
+        for i in self.order:
             if i in self.consumed:
                 continue
             h = 1 + max((height.get(c, 1) for c in self.children(i)), default=0)
@@ -456,7 +339,7 @@ class _Decompiler:
         self.analyse()
         out = [comment(h) for h in header]
         out.append(f"material {ident(self.m.name)} {{")
-        order = [i for i in _topo(self.frags, self.links) if i in self.bound]
+        order = [i for i in self.order if i in self.bound]
         for i in order:
             out.append(f"    {self.names[i]} = {self.expr(i)[0]}")
         for i, f in self.frags.items():
@@ -620,74 +503,13 @@ def _required(f) -> tuple:
     return tuple(n for n in ("data", "mapping") if hasattr(f, n))
 
 
-def _topo(frags: dict, links: dict) -> list:
-    """Fragment ids, dependencies first, otherwise in the graph's order (cycles
-    are broken where first met)."""
-    deps: dict = {i: [] for i in frags}
+def _succ(frags: dict, links: dict) -> dict:
+    """The graph as written: every fragment's links after fix_links."""
+    succ: dict = {i: [] for i in frags}
     for (i, _), r in links.items():
         if r is not None:
-            deps[i].append(r)
-    order, state = [], {}
-    for root in frags:
-        if root in state:
-            continue
-        stack = [(root, iter(deps[root]))]
-        state[root] = 1
-        while stack:
-            node, it = stack[-1]
-            for d in it:
-                if d not in state:
-                    state[d] = 1
-                    stack.append((d, iter(deps[d])))
-                    break
-            else:
-                stack.pop()
-                state[node] = 2
-                order.append(node)
-    return order
-
-
-def _cyclic(frags: dict, links: dict) -> set:
-    """Ids on a cycle (Tarjan's algorithm, iteratively)."""
-    deps: dict = {i: [] for i in frags}
-    for (i, _), r in links.items():
-        if r is not None:
-            deps[i].append(r)
-    index, low, on, st, out = {}, {}, set(), [], set()
-    counter = 0
-    for root in frags:
-        if root in index:
-            continue
-        work = [(root, 0)]
-        while work:
-            v, k = work.pop()
-            if k == 0:
-                index[v] = low[v] = counter
-                counter += 1
-                st.append(v)
-                on.add(v)
-            if k < len(deps[v]):
-                work.append((v, k + 1))
-                w = deps[v][k]
-                if w not in index:
-                    work.append((w, 0))
-                elif w in on:
-                    low[v] = min(low[v], index[w])
-                continue
-            for w in deps[v]:
-                if w in on:
-                    low[v] = min(low[v], low[w])
-            if low[v] == index[v]:
-                comp = []
-                while True:
-                    w = st.pop()
-                    on.discard(w)
-                    comp.append(w)
-                    if w == v:
-                        break
-                if len(comp) > 1 or v in deps[v]:
-                    out.update(comp)
-    return out
+            succ[i].append(r)
+    return succ
 
 
 # --------------------------------------------------------------------------- the public functions

@@ -15,39 +15,26 @@ published text accept (see the spec's note on null links).
 
 What cannot be sent is refused, never silently altered: the encoder raises
 :class:`EncodeError` (a :class:`~matc.diagnostics.MatcError` and a
-``ValueError``) carrying one diagnostic per problem:
-
-* a cycle (E300) or a link to a fragment that does not exist (E206): there is
-  no order to send it in / no id to write;
-* a string over 15 UTF-8 bytes (E202): the reference receiver loses sync after
-  16 and the sender truncates above that; a string with a NUL or that is not
-  encodable (E200): the sender would cut it short;
-* an enumeration value the protocol does not define (E201), a value of the
-  wrong type or out of its wire range (E200);
-* a ramp without points (E205: the sender drops it), with more than 46 points
-  (E204: no packet holds it), with positions not strictly increasing (E203:
-  the sender truncates the ramp there), with a NaN position or a first
-  position p where p - 1 == p, +-inf included (E208: the sender sends it
-  with 0 points; see passes.validate.ramp_position_problem);
-* more than 0xFFFE fragments (E209), a node id that is not a u32 other than
-  0xFFFFFFFF or an owner outside u8 (E901: these come from the command line).
-
-Callers that have run the validator will not see most of these; the checks are
-here so that nothing wrong reaches the wire even when a pass misbehaves.
+``ValueError``) carrying one diagnostic per problem.  A material the pipeline
+checked is not checked again; any other is put to the one checker
+(matc.passes.writable_problems: the validator's verdict on what can be written
+at all, and the cycle check), so that nothing wrong reaches the wire even from
+a caller that skipped the pipeline.  A node id that is not a u32 other than
+0xFFFFFFFF, or an owner outside u8 (E901: these come from the command line),
+are this back-end's own checks.
 """
 from __future__ import annotations
 
-import heapq
 import struct
 from dataclasses import dataclass
-from enum import IntEnum
 from typing import Iterable, Optional
 
 from matc.diagnostics import Diagnostic, MatcError, diag
-from matc.ir.fragments import (BOOL, ENUM, MATRIX16, MAX_FRAGMENTS, NAME, NAME_MAX_BYTES, NODE,
-                  RAMP_MAX_POINTS, RAMP_POINTS, REAL, REF, Fragment, Material, Program,
-                  RampPoint, Span, refs, wire_fields)
-from matc.passes.validate import ramp_position_problem
+from matc.ir.fragments import (BOOL, ENUM, MATRIX16, NAME, NODE, RAMP_POINTS, REAL, REF, Fragment, Material,
+                               Program, links, wire_fields)
+from matc.ir.graph import successors, topological_order
+from matc.passes import writable_problems
+from matc.passes.cycles import detect_cycles
 
 CMD_NODE_CREATE = 10
 CMD_FRAGMENT_CREATE = 68
@@ -92,74 +79,12 @@ def pack_string16(s: str) -> bytes:
 # --------------------------------------------------------------------------- order
 
 
-def _order(material: Material, strict: bool) -> tuple[list[int], list[int], set[int]]:
-    """Kahn's algorithm with a priority on material order.
-
-    Returns (order, cycle_members_or_dependents, dangling link targets).  When
-    ``strict`` is false a blocked graph (a cycle) is ordered anyway by taking
-    the earliest remaining fragment, so that every graph has a deterministic
-    order (the JSON back-end writes invalid graphs too)."""
-    ids = list(material.fragments)
-    index = {gid: i for i, gid in enumerate(ids)}
-    users: dict[int, list[int]] = {gid: [] for gid in ids}
-    pending: dict[int, int] = {}
-    dangling: set[int] = set()
-    for gid, frag in material.fragments.items():
-        deps = set()
-        for r in refs(frag):
-            if r in index:
-                deps.add(r)
-            else:
-                dangling.add(r)
-        pending[gid] = len(deps)
-        for d in deps:
-            users[d].append(gid)
-    ready = [index[g] for g in ids if pending[g] == 0]
-    heapq.heapify(ready)
-    order: list[int] = []
-    blocked: list[int] = []
-    done: set[int] = set()
-    while len(order) < len(ids):
-        if not ready:
-            rest = [g for g in ids if g not in done]
-            if strict:
-                return order, rest, dangling
-            if not blocked:
-                blocked = rest
-            ready.append(index[rest[0]])
-        gid = ids[heapq.heappop(ready)]
-        if gid in done:
-            continue
-        done.add(gid)
-        order.append(gid)
-        for u in users[gid]:
-            pending[u] -= 1
-            if pending[u] == 0 and u not in done:
-                heapq.heappush(ready, index[u])
-    return order, blocked, dangling
-
-
-def _frag_span(material: Material, gid: int) -> Optional[Span]:
-    frag = material.fragments.get(gid)
-    return (frag.span if frag is not None else None) or material.span
-
-
-def _describe(material: Material, gid: int) -> str:
-    frag = material.fragments[gid]
-    label = f" ({frag.name})" if frag.name else ""
-    return f"fragment {gid}{label}"
-
-
 def ordered_fragments(material: Material) -> list[tuple[int, Fragment]]:
     """The fragments in emission order: each after everything it links to, ties
-    in the material's order.  Raises EncodeError on a cycle."""
-    order, blocked, _ = _order(material, strict=True)
-    if blocked:
-        names = ", ".join(_describe(material, g) for g in blocked[:8])
-        more = f" and {len(blocked) - 8} more" if len(blocked) > 8 else ""
-        raise EncodeError([diag(
-            "E300", f"material {material.name!r}: no fragment order exists: {names}{more} "
-            "are on a cycle or depend on one", _frag_span(material, blocked[0]))])
+    in the material's order.  Raises EncodeError (the cycle check's E300) on a cycle."""
+    order = topological_order(successors(material))
+    if len(order) < len(material.fragments):
+        raise EncodeError(detect_cycles(material))
     return [(g, material.fragments[g]) for g in order]
 
 
@@ -168,104 +93,10 @@ def wire_ids(material: Material) -> dict[int, int]:
     return {gid: i + 1 for i, (gid, _) in enumerate(ordered_fragments(material))}
 
 
-def lenient_order(material: Material) -> list[int]:
-    """Emission order for any graph: as :func:`ordered_fragments` where one
-    exists; a cycle is broken at its earliest fragment.  For writers of
-    formats that can hold invalid graphs (JSON)."""
-    return _order(material, strict=False)[0]
-
-
-# --------------------------------------------------------------------------- checks
-
-
-def _field_problem(wf, v) -> Optional[tuple[str, str]]:
-    """(code, why) when field value ``v`` cannot go on the wire, else None."""
-    k = wf.kind
-    if k == REAL:
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            return "E200", f"expected a number, got {v!r}"
-        return None
-    if k == ENUM:
-        if isinstance(v, bool) or not isinstance(v, int):
-            return "E200", f"expected one of the {wf.enum.__name__} values, got {v!r}"
-        if isinstance(v, IntEnum) and not isinstance(v, wf.enum):
-            return "E200", f"expected a {wf.enum.__name__} value, got {v!r}"
-        if v not in {m.value for m in wf.enum}:
-            return "E201", f"{v} is not a {wf.enum.__name__} value the protocol defines"
-        return None
-    if k == BOOL:
-        if v not in (True, False) or not isinstance(v, (bool, int)):
-            return "E200", f"expected a boolean, got {v!r}"
-        return None
-    if k == NODE:
-        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 0xFFFFFFFF:
-            return "E200", f"expected a node id (u32), got {v!r}"
-        return None
-    if k == NAME:
-        if not isinstance(v, str):
-            return "E200", f"expected a string, got {v!r}"
-        try:
-            raw = v.encode("utf-8")
-        except UnicodeEncodeError:
-            return "E200", f"{v!r} cannot be encoded as UTF-8"
-        if b"\0" in raw:
-            return "E200", f"{v!r} holds a NUL character; the sender would cut it there"
-        if len(raw) > NAME_MAX_BYTES:
-            return "E202", (f"{v!r} is {len(raw)} bytes; the reference receiver keeps in step "
-                            f"only up to {NAME_MAX_BYTES}")
-        return None
-    if k == MATRIX16:
-        if not isinstance(v, (tuple, list)) or len(v) != 16 or any(
-                isinstance(x, bool) or not isinstance(x, (int, float)) for x in v):
-            return "E200", "expected 16 numbers"
-        return None
-    if k == RAMP_POINTS:
-        if not isinstance(v, (tuple, list)) or any(not isinstance(p, RampPoint) for p in v):
-            return "E200", "expected a sequence of ramp points"
-        if not v:
-            return "E205", "a ramp without points is not sent at all by the reference sender"
-        if len(v) > RAMP_MAX_POINTS:
-            return "E204", (f"{len(v)} points; at most {RAMP_MAX_POINTS} fit in one "
-                            f"{MAX_COMMAND_BYTES}-byte command")
-        for p in v:
-            if any(isinstance(x, bool) or not isinstance(x, (int, float))
-                   for x in (p.pos, p.red, p.green, p.blue)):
-                return "E200", f"ramp point {p!r} holds a value that is not a number"
-        return ramp_position_problem(v)
-    if k == REF:
-        if v is not None and (isinstance(v, bool) or not isinstance(v, int)):
-            return "E200", f"expected a fragment id, got {v!r}"
-        return None
-    return "E200", f"unknown wire kind {k}"  # pragma: no cover - ir.py defines the kinds
-
-
-def check_material(material: Material) -> list[Diagnostic]:
-    """Every reason ``material`` cannot be encoded (empty: it can)."""
-    out: list[Diagnostic] = []
-    for gid, frag in material.fragments.items():
-        if not isinstance(frag, Fragment) or frag.TYPE is None:
-            return [diag("E200", f"material {material.name!r}: {gid} is not a fragment",
-                         material.span)]
-    if len(material.fragments) > MAX_FRAGMENTS:
-        out.append(diag("E209", f"material {material.name!r} has {len(material.fragments)} "
-                                f"fragments; wire ids number at most {MAX_FRAGMENTS}",
-                        material.span))
-    for gid, frag in material.fragments.items():
-        for wf in wire_fields(frag):
-            v = getattr(frag, wf.name)
-            problem = _field_problem(wf, v)
-            if problem is None and wf.kind == REF and v is not None and v not in material.fragments:
-                problem = "E206", f"links to fragment {v}, which does not exist"
-            if problem:
-                code, why = problem
-                out.append(diag(code, f"material {material.name!r}, {_describe(material, gid)} "
-                                      f"{frag.TYPE.name.lower()}.{wf.name}: {why}",
-                                frag.span or material.span))
-    try:
-        ordered_fragments(material)
-    except EncodeError as e:
-        out.extend(e.diagnostics)
-    return out
+def _describe(material: Material, gid: int) -> str:
+    frag = material.fragments[gid]
+    label = f" ({frag.name})" if frag.name else ""
+    return f"fragment {gid}{label}"
 
 
 def _check_ids(node_id: int, owner: int) -> list[Diagnostic]:
@@ -348,7 +179,7 @@ def fragment_create(node_id: int, frag_id: int, frag: Fragment, ids: Optional[di
     server hands out).  ``ids`` maps the fragment's links to wire ids (default:
     links are already wire ids)."""
     if ids is None:
-        ids = {r: r for r in refs(frag)}
+        ids = {r: r for r in links(frag)}
     parts = [_U8.pack(CMD_FRAGMENT_CREATE), _U32.pack(node_id), _U16.pack(frag_id), _U8.pack(int(frag.TYPE))]
     for wf in wire_fields(frag):
         parts.extend(_field_parts(wf, getattr(frag, wf.name), ids, real64_order))
@@ -360,7 +191,7 @@ def material_commands(material: Material, node_id: int, *, create_node: bool = F
     """The commands that create ``material`` as node ``node_id``, one per entry."""
     if real64_order not in REAL64_ORDERS:
         raise ValueError(f"unknown real64 order {real64_order!r}")
-    problems = _check_ids(node_id, owner) + check_material(material)
+    problems = _check_ids(node_id, owner) + writable_problems(material)
     if problems:
         raise EncodeError(problems)
     order = ordered_fragments(material)
@@ -407,7 +238,7 @@ def program_commands(program: Program, first_node_id: int, *, create_node: bool 
         problems.append(diag("E901", f"{n} materials from node id {first_node_id} run past "
                                      "the largest node id 0xFFFFFFFE"))
     for m in program.materials:
-        problems += check_material(m)
+        problems += writable_problems(m)
     if problems:
         raise EncodeError(problems)
     return [material_commands(m, first_node_id + i, create_node=create_node, owner=owner,

@@ -26,6 +26,8 @@ from typing import Optional
 from matc.ir import fragments as ir
 from matc.diagnostics import Note, diag
 from matc.ir.fragments import Span
+from matc.ir.graph import dependencies_first
+from matc.passes.cycles import cycle_diagnostic
 from matc.semantics.rules import constant_value
 from matc.frontend import ast as A
 from matc.frontend.builtins import (BLEND_SYMBOLS, BUILTINS, CONSTANT_NAMES, ENUM_WORDS, OUTPUT_PARAMS,
@@ -164,13 +166,13 @@ class MaterialLowering:
                 continue
             reported |= set(cycle)
             names = [by_pid[c] for c in cycle]
-            self.error("E300", f"cycle: {' -> '.join(names + [names[0]])} (bindings that only name each other)",
-                       self.bindings[names[0]].name_span,
-                       [Note(f"'{n}' is bound here", self.bindings[n].name_span) for n in names])
+            self.diags.append(cycle_diagnostic(
+                names, self.bindings[names[0]].name_span,
+                [Note(f"'{n}' is bound here to another name only", self.bindings[n].name_span) for n in names]))
         mapping = {pid: self.root_of(n) for n, pid in self.placeholder.items()}
         out = {}
         for i, f in self.main.fragments.items():
-            out[i] = ir.remap_refs(f, mapping) if any(r < 0 for r in ir.refs(f)) else f
+            out[i] = ir.relink(f, mapping) if any(r < 0 for r in ir.links(f)) else f
         return out
 
     # ------------------------------------------------------------------ errors
@@ -535,7 +537,9 @@ class MaterialLowering:
         scratch = Builder(scratch=True, on_full=self.too_many)
         root = yield (e, env, scratch)
         values: dict[int, tuple] = {}
-        order = _topo(scratch.fragments, root)
+        frags = scratch.fragments
+        order = dependencies_first([root] if root in frags else [],
+                                   lambda i: [r for r in ir.links(frags[i]) if r in frags])
         for i in order:
             f = scratch.fragments[i]
             val = constant_value(f, values)
@@ -577,20 +581,3 @@ def _word(e) -> Optional[str]:
 def _did_you_mean(word: str, candidates) -> str:
     close = difflib.get_close_matches(word, sorted(set(candidates)), n=1, cutoff=0.7)
     return f"; did you mean '{close[0]}'?" if close else ""
-
-
-def _topo(frags: dict, root: int) -> list:
-    """Dependencies first, iteratively (scratch graphs can be deep)."""
-    order, seen, stack = [], set(), [(root, False)]
-    while stack:
-        i, done = stack.pop()
-        if done:
-            order.append(i)
-            continue
-        if i in seen or i not in frags:
-            continue
-        seen.add(i)
-        stack.append((i, True))
-        for r in ir.refs(frags[i]):
-            stack.append((r, False))
-    return order

@@ -21,7 +21,7 @@ import dataclasses
 import struct
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Iterator, Mapping, Optional
+from typing import Mapping, Optional
 
 # --------------------------------------------------------------------------- enums
 
@@ -370,26 +370,57 @@ def wire_fields(cls_or_frag) -> tuple[WireField, ...]:
     return got
 
 
-def ref_fields(frag: Fragment) -> tuple[str, ...]:
-    return tuple(f.name for f in wire_fields(frag) if f.kind == REF)
+_LINK_FIELDS: dict[type, tuple[str, ...]] = {}
 
 
-def refs(frag: Fragment) -> Iterator[int]:
-    """The fragment ids this fragment links to (not None), in field order."""
-    for name in ref_fields(frag):
+def link_fields(cls_or_frag) -> tuple[str, ...]:
+    """The names of the fields that link to other fragments (the ``REF`` fields),
+    in wire order; none for what is not a fragment.  Cached per class: the passes
+    ask once per fragment, 100k times on a big graph."""
+    cls = cls_or_frag if isinstance(cls_or_frag, type) else type(cls_or_frag)
+    names = _LINK_FIELDS.get(cls)
+    if names is None:
+        names = (tuple(f.name for f in wire_fields(cls) if f.kind == REF)
+                 if issubclass(cls, Fragment) else ())
+        _LINK_FIELDS[cls] = names
+    return names
+
+
+def is_id(value) -> bool:
+    """Whether a link field's value can name a fragment (ints, but not bools)."""
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def links(frag) -> list[int]:
+    """The fragment ids ``frag`` reads, in field order (repeats kept), skipping
+    ``None`` and values that cannot be ids (the validator reports those).
+    This is the one definition of a fragment's inputs; matc.ir.graph builds on it."""
+    out = []
+    for name in link_fields(frag):
         r = getattr(frag, name)
-        if r is not None:
-            yield r
+        if r is not None and (type(r) is int or is_id(r)):
+            out.append(r)
+    return out
 
 
-def remap_refs(frag: Fragment, mapping: Mapping[int, Ref]) -> Fragment:
-    """A copy of ``frag`` with each link ``r`` replaced by ``mapping.get(r, r)``."""
-    changes = {}
-    for name in ref_fields(frag):
+def relink(frag, mapping: Mapping[int, Ref]):
+    """``frag`` with each link ``r`` in ``mapping`` replaced by ``mapping[r]``: the
+    same object when no link is in ``mapping``."""
+    changes = None
+    for name in link_fields(frag):
         r = getattr(frag, name)
-        if r is not None and r in mapping:
+        if r is not None and (type(r) is int or is_id(r)) and r in mapping:
+            if changes is None:
+                changes = {}
             changes[name] = mapping[r]
     return dataclasses.replace(frag, **changes) if changes else frag
+
+
+# Earlier names, still imported by the evaluator, the GLSL writer and some
+# tests: the same functions, not copies.
+ref_fields = link_fields
+refs = links
+remap_refs = relink
 
 
 def _bits(x: float) -> int:
@@ -443,6 +474,9 @@ class Material:
     #: (fragment id, field name) -> where that field's value is, for readers that
     #: know (VML: the field's element), so a finding about one field points at it.
     field_spans: Mapping[tuple[int, str], Span] = field(default_factory=dict, compare=False, repr=False)
+    #: Set by matc.passes.run_pipeline when its checks found no error (the
+    #: transforms keep a checked graph checked): back-ends then do not check again.
+    checked: bool = field(default=False, compare=False, repr=False)
 
     def outputs(self) -> list[tuple[int, Output]]:
         return [(i, f) for i, f in self.fragments.items() if isinstance(f, Output)]

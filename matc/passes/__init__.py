@@ -19,6 +19,7 @@ Why this order:
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Callable, Literal, Optional
 
@@ -28,7 +29,7 @@ from matc.passes.cycles import detect_cycles
 from matc.passes.fold import fold_constants
 from matc.passes.merge import merge_identical
 from matc.passes.prune import prune_dead
-from matc.passes.validate import validate
+from matc.passes.validate import representable, validate
 
 
 @dataclass(frozen=True)
@@ -57,7 +58,8 @@ def run_pipeline(material: Material, *, optimise: bool = True,
     error, and ``optimise``) every transform.  ``on_pass(name, material)`` is
     called after each pass that ran, with the material as that pass left it
     (checks leave it unchanged).  Returns the final material and the checks'
-    diagnostics; on errors, the material is the one passed in."""
+    diagnostics; on errors, the material is the one passed in, else it is
+    marked ``checked``."""
     diagnostics: list[Diagnostic] = []
     for p in PIPELINE:
         if p.kind != "check":
@@ -67,6 +69,7 @@ def run_pipeline(material: Material, *, optimise: bool = True,
             on_pass(p.name, material)
     if has_errors(diagnostics):
         return material, diagnostics
+    material = dataclasses.replace(material, checked=True)
     for p in PIPELINE:
         if p.kind != "transform" or (p.optimisation and not optimise):
             continue
@@ -76,5 +79,14 @@ def run_pipeline(material: Material, *, optimise: bool = True,
     return material, diagnostics
 
 
+def writable_problems(material: Material) -> list[Diagnostic]:
+    """Why a back-end cannot write ``material`` (empty: it can): nothing for a
+    material the pipeline checked; else the checker's verdict on what can be
+    written at all (validate.representable) and the cycle check."""
+    if material.checked:
+        return []
+    return representable(material) + detect_cycles(material)
+
+
 __all__ = ["PIPELINE", "Pass", "run_pipeline", "validate", "detect_cycles", "prune_dead",
-           "fold_constants", "merge_identical"]
+           "fold_constants", "merge_identical", "writable_problems"]

@@ -35,9 +35,10 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from matc.ir.fragments import Blender, BlendType, Clamp, Color, Fragment, Material, Matrix, Output
+from matc.ir.fragments import (Blender, BlendType, Clamp, Color, Fragment, Material, Matrix, Output, link_fields,
+                               relink)
+from matc.ir.graph import successors, topological_order
 from matc.semantics.rules import RULES, SCALAR, clamp as clamp_value, constant_value, matrix_rows
-from matc.passes.cycles import link_fields, relink, topological_order
 
 _ONE = (1.0, 1.0, 1.0)
 _IDENTITY_ROWS = (((0, 1.0),), ((1, 1.0),), ((2, 1.0),))
@@ -137,7 +138,7 @@ def _fold(material: Material) -> tuple[Material, FoldStats, dict[int, tuple]]:
     const: dict[int, tuple] = {}        # id -> value, for fragments now known constant
     new: dict[int, object] = {}
     n_const = n_ident = n_clamp = 0
-    for fid in topological_order(material):
+    for fid in topological_order(successors(material)):
         if not isinstance(frags[fid], Fragment):
             continue
         frag = relink(frags[fid], alias)

@@ -7,11 +7,11 @@ never raises, it just has less to say about them.
 from __future__ import annotations
 
 from matc.diagnostics import Diagnostic, Note, diag
-from matc.ir.fragments import (OUTPUT_LABELS, Alternative, Blender, BlendType, Color, Geometry, Material, Texture)
+from matc.ir.fragments import (OUTPUT_LABELS, Alternative, Blender, BlendType, Color, Geometry, Material, Texture,
+                               is_id, links)
 from matc.ir.printer import describe
-from matc.passes.cycles import is_id, links, successors, topological_order
+from matc.ir.graph import live, reachable, successors, topological_order
 from matc.passes.merge import equivalence_classes
-from matc.passes.prune import live, reachable
 
 #: Layer names Verse data uses by convention (reference-renderer-notes.md): geometry
 #: layers, and the layers of a bitmap node that a texture reads.
@@ -75,7 +75,7 @@ def _dead(material: Material, alive: set[int]) -> list[Diagnostic]:
     dead_set = set(dead)
     unused_roots = [b.fragment for b in material.bindings
                     if b.uses == 0 and is_id(b.fragment) and b.fragment in dead_set]
-    covered = reachable(material, unused_roots)
+    covered = reachable(successors(material), unused_roots)
     remaining = [fid for fid in dead if fid not in covered]
     remaining_set = set(remaining)
     used_by_dead = {r for fid in dead for r in links(frags[fid])}
@@ -139,7 +139,7 @@ def _scene_needs(material: Material) -> dict[int, bool]:
     frags = material.fragments
     succ = successors(material)
     needs: dict[int, bool] = {}
-    for fid in topological_order(material, succ):
+    for fid in topological_order(succ):
         f = frags[fid]
         own = isinstance(f, Texture) or (isinstance(f, Geometry) and any(
             getattr(f, n) for n in ("layer_r", "layer_g", "layer_b")))

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from matc.ir.fragments import REF, Fragment, Material, Output, fragment_key, wire_fields
-from matc.passes.cycles import relink, topological_order
+from matc.ir.fragments import REF, Fragment, Material, Output, fragment_key, relink, wire_fields
+from matc.ir.graph import successors, topological_order
 
 
 _REF_SLOTS: dict[type, tuple[int, ...]] = {}
@@ -42,7 +42,7 @@ def equivalence_classes(material: Material) -> dict[int, int]:
     frags = material.fragments
     cls: dict[int, int] = {}            # id -> class (the class's first id in topological order)
     first: dict[tuple, int] = {}
-    for fid in topological_order(material):
+    for fid in topological_order(successors(material)):
         frag = frags[fid]
         if isinstance(frag, Output) or not isinstance(frag, Fragment):
             cls[fid] = fid

@@ -2,30 +2,9 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Iterable
 
-from matc.ir.fragments import Material, Output
-from matc.passes.cycles import links
-
-
-def reachable(material: Material, roots: Iterable[int]) -> set[int]:
-    """Ids of the fragments reachable from ``roots`` by links (roots included),
-    ignoring links to fragments that do not exist."""
-    frags = material.fragments
-    seen: set[int] = set()
-    stack = [r for r in roots if r in frags]
-    while stack:
-        fid = stack.pop()
-        if fid in seen:
-            continue
-        seen.add(fid)
-        stack.extend(r for r in links(frags[fid]) if r in frags and r not in seen)
-    return seen
-
-
-def live(material: Material) -> set[int]:
-    """The fragments some output reaches."""
-    return reachable(material, (fid for fid, f in material.fragments.items() if isinstance(f, Output)))
+from matc.ir.fragments import Material
+from matc.ir.graph import live
 
 
 def prune_dead(material: Material) -> Material:

@@ -1,5 +1,11 @@
-"""The structural check: every field holds what its wire kind can carry, every
+"""The one checker: every field holds what its wire kind can carry, every
 link lands, and the graph has what a receiver needs.
+
+:func:`validate` is the pipeline's check.  :func:`representable` is the part
+of it that decides whether a graph can be written at all (field kinds, string
+and ramp limits, dangling links, the fragment count; plain ints count as
+numbers and booleans): the back-ends ask it, together with the cycle check,
+only of a material the pipeline has not checked (``Material.checked``).
 
 Ranges matc enforces (E208), beyond what the kinds themselves imply:
 
@@ -29,15 +35,10 @@ from typing import Optional
 from matc.diagnostics import Diagnostic, diag
 from matc.ir.fragments import (BOOL, ENUM, MATRIX16, MAX_FRAGMENTS, NAME, NAME_MAX_BYTES, NO_NODE, NODE,
                   RAMP_MAX_POINTS, RAMP_POINTS, REAL, REF, Alternative, Blender, BlendType,
-                  FRAGMENT_CLASSES, Fragment, Material, Output, RampPoint, Texture, wire_fields)
+                  FRAGMENT_CLASSES, Fragment, Material, Output, RampPoint, Texture, is_id, wire_fields)
 from matc.ir.printer import describe
-from matc.passes.cycles import is_id
 
 _U32_MAX = 0xFFFFFFFF
-
-
-def _is_real(v) -> bool:
-    return isinstance(v, float)
 
 
 def _unit(x: float) -> bool:
@@ -120,8 +121,9 @@ def _required_links(frag) -> tuple[str, ...]:
 
 
 class _Checker:
-    def __init__(self, material: Material):
+    def __init__(self, material: Material, strict: bool):
         self.frags = material.fragments
+        self.strict = strict
         self.out: list[Diagnostic] = []
 
     def report(self, code, fid, frag, text):
@@ -142,7 +144,7 @@ class _Checker:
                 if v is None or (type(v) is int and v in frags and type(frags[v]) is not Output):
                     continue
             elif kind == REAL:
-                if type(v) is float and wf.name not in _RANGES:
+                if type(v) is float and (wf.name not in _RANGES or not self.strict):
                     continue
             elif kind == NAME:
                 if type(v) is str and len(v) <= NAME_MAX_BYTES and v.isascii() and "\0" not in v:
@@ -154,15 +156,20 @@ class _Checker:
                 if v is True or v is False:
                     continue
             self.field(fid, frag, wf, v)
-        self.links(fid, frag)
+        if self.strict:
+            self.links(fid, frag)
+
+    def real(self, v) -> bool:
+        """A number: a float; where not strict, an int too (the wire sends it)."""
+        return isinstance(v, float) or (not self.strict and is_id(v))
 
     def field(self, fid, frag, wf, v):
         where = f"field '{wf.name}'"
         kind = wf.kind
         if kind == REAL:
-            if not _is_real(v):
+            if not self.real(v):
                 self.report("E200", fid, frag, f"{where} must be a real number, not {_show(v)}")
-            elif wf.name in _RANGES:
+            elif wf.name in _RANGES and self.strict:
                 test, words = _RANGES[wf.name]
                 if not test(v):
                     self.report("E208", fid, frag, f"{where} is {v!r}; it must be {words}")
@@ -177,7 +184,7 @@ class _Checker:
                             f"{where} is {int(v)}, which the protocol does not define; "
                             f"it must be one of {_enum_choices(wf.enum)}")
         elif kind == BOOL:
-            if not isinstance(v, bool):
+            if not (isinstance(v, bool) or (not self.strict and is_id(v) and v in (0, 1))):
                 self.report("E200", fid, frag, f"{where} must be true or false, not {_show(v)}")
         elif kind == NODE:
             if not is_id(v) or not 0 <= v <= _U32_MAX:
@@ -187,7 +194,7 @@ class _Checker:
         elif kind == REF:
             self.ref(fid, frag, where, v)
         elif kind == MATRIX16:
-            if not isinstance(v, (tuple, list)) or len(v) != 16 or not all(_is_real(x) for x in v):
+            if not isinstance(v, (tuple, list)) or len(v) != 16 or not all(self.real(x) for x in v):
                 self.report("E200", fid, frag, f"{where} must be 16 real numbers, not {_show(v)}")
         elif kind == RAMP_POINTS:
             self.points(fid, frag, where, v)
@@ -216,7 +223,7 @@ class _Checker:
             self.report("E200", fid, frag, f"{where} must be a fragment id or nothing, not {_show(v)}")
         elif v not in self.frags:
             self.report("E206", fid, frag, f"{where} links to %{v}, which does not exist")
-        elif isinstance(self.frags[v], Output):
+        elif isinstance(self.frags[v], Output) and self.strict:
             target = describe(v, self.frags[v])
             if isinstance(frag, Output):
                 self.report("E211", fid, frag, f"{where} links to {target}; an output takes a "
@@ -227,7 +234,7 @@ class _Checker:
 
     def points(self, fid, frag, where, pts):
         if not isinstance(pts, (tuple, list)) or not all(
-                isinstance(p, RampPoint) and all(_is_real(x) for x in (p.pos, p.red, p.green, p.blue))
+                isinstance(p, RampPoint) and all(self.real(x) for x in (p.pos, p.red, p.green, p.blue))
                 for p in pts):
             self.report("E200", fid, frag, f"{where} must be ramp points of 4 real numbers, not {_show(pts)}")
             return
@@ -259,14 +266,26 @@ class _Checker:
 def validate(material: Material) -> list[Diagnostic]:
     """Errors E200-E211 for ``material``, fragments in material order, then the
     material-wide ones (E209, E207). Never raises, whatever the fields hold."""
-    check = _Checker(material)
+    return _check(material, strict=True)
+
+
+def representable(material: Material) -> list[Diagnostic]:
+    """What :func:`validate` finds that makes ``material`` impossible to write
+    (E200-E206, E208 of a ramp, E209), with plain ints accepted as numbers and
+    booleans; not E207, E210, E211 or the ranges of E208, which a receiver
+    survives.  Never raises."""
+    return _check(material, strict=False)
+
+
+def _check(material: Material, strict: bool) -> list[Diagnostic]:
+    check = _Checker(material, strict)
     for fid, frag in material.fragments.items():
         check.fragment(fid, frag)
     n = len(material.fragments)
     if n > MAX_FRAGMENTS:
         check.out.append(diag("E209", f"material '{material.name}' has {n} fragments; 16-bit fragment "
                                       f"ids number at most {MAX_FRAGMENTS}", material.span))
-    if not any(isinstance(f, Output) for f in material.fragments.values()):
+    if strict and not any(isinstance(f, Output) for f in material.fragments.values()):
         check.out.append(diag("E207", f"material '{material.name}' has no output fragment, so it has "
                                       f"no effect", material.span))
     return check.out

@@ -62,7 +62,8 @@ def import_source(source, *, input_format: Optional[str] = None, bitmap_dir: Opt
     bitmaps its textures read are written into ``bitmap_dir`` (when given and
     not ``no_bitmaps``) as ``STEM.nID.exr``, STEM ``bitmap_stem`` or the
     input's; the header comments say where, or why not."""
-    from matc.backends.decompile import decompile, same_graph
+    from matc.backends.decompile import decompile
+    from matc.ir.graph import same_graph
     name = source_name(source)
     try:
         materials, diags, bitmaps, headers = _load(source, input_format, name)

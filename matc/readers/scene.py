@@ -36,7 +36,7 @@ from matc.runtime.context import (DEFAULT_LAYERS, BakeContext, Environment, Ligh
                       normalize)
 from matc.diagnostics import Diagnostic, MatcError, dedupe, diag
 from matc.display import display, display_path
-from matc.ir.fragments import NO_NODE, Alternative, Geometry, Material, Output, Span, Texture, remap_refs
+from matc.ir.fragments import NO_NODE, Alternative, Geometry, Material, Output, Span, Texture, links, relink
 from matc.limits import MAX_JSON_DEPTH, MAX_TEXT_BYTES
 
 SIDES = ("front", "back")
@@ -490,7 +490,6 @@ def _unreadable(material: Material, scene: Scene) -> set[int]:
     reachable (through either path of an alternative inside): found once for
     the whole graph, backwards from the reads themselves, so a material of
     100,000 nested alternatives costs one pass, not one per alternative."""
-    from matc.passes.cycles import links
     frags = material.fragments
     users: dict[int, list[int]] = {}
     for fid, f in frags.items():
@@ -595,7 +594,7 @@ def apply_scene(material: Material, scene: Optional[Scene]) -> tuple[Material, l
 
     final = _resolve(alias)
     if final:
-        frags = {fid: remap_refs(f, final) for fid, f in frags.items()}
+        frags = {fid: relink(f, final) for fid, f in frags.items()}
     m = dataclasses.replace(material, fragments=frags)
     keep = live(m)
     # drop what the scene's choices cut off; fragments that were dead before stay,
