@@ -12,7 +12,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from matc.backends import json_graph
-from matc.backends.json_graph import from_json, schema, schema_text, to_json
+from matc.backends.json_graph import schema, schema_text, to_json
+from matc.readers.json_graph import from_json
 from matc.backends.wire import EncodeError, encode_program, wire_ids
 from matc.readers.wire import decode_stream
 from matc.ir.fragments import (Alternative, Blender, Color, Light, Material, NO_NODE, Noise,

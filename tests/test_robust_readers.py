@@ -22,7 +22,8 @@ from click.testing import CliRunner
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from matc.ir import fragments as ir
-from matc.backends.json_graph import SCHEMA_PATH, from_json
+from matc.backends.json_graph import SCHEMA_PATH
+from matc.readers.json_graph import from_json
 from matc.backends.wire import CMD_NODE_CREATE, fragment_create
 from matc.readers.wire import decode_stream
 from matc.cli import cli

@@ -244,7 +244,7 @@ def read_input(path, kind: Optional[str] = None, data: Optional[bytes] = None) -
         return Input(name, kind, [], errs)
     remember_source(name, text)
     if kind == "json":
-        from matc.backends.json_graph import from_json
+        from matc.readers.json_graph import from_json
         program, diags = from_json(text, name)
         return Input(name, kind, list(program.materials) if program else [], list(diags))
     from matc.frontend.loader import load_source

@@ -1,0 +1,394 @@
+"""The reader of matc-graph JSON documents (the format matc.backends.json_graph
+writes and documents).
+
+A document is checked against the shipped JSON Schema
+(matc/data/matc-graph.schema.json) with ``jsonschema``; by hand only what a
+schema cannot say: that the text is JSON at all (parsed here, so that every
+value keeps its line:col), that an integer fits a double, and that no two
+fragments of a material share an id.  Every finding is an E503 naming the JSON
+pointer of the offending value and pointing at it.
+
+:func:`from_json` never raises; on any E503 the program is empty.
+"""
+from __future__ import annotations
+
+import json
+import math
+import re
+from bisect import bisect_right
+from functools import lru_cache
+from json.decoder import scanstring
+from json.scanner import NUMBER_RE
+from typing import Optional
+
+from matc.backends.json_graph import (POINT_KEYS, SCHEMA_PATH, SPECIAL_REALS, TYPES_BY_NAME,
+                                      VERSION)
+from matc.diagnostics import Diagnostic, diag
+from matc.ir.fragments import (ENUM, FRAGMENT_CLASSES, MATRIX16, NODE, NO_NODE, RAMP_POINTS, REAL, REF,
+                               Material, Program, RampPoint, Span, wire_fields)
+from matc.limits import MAX_JSON_DEPTH
+
+MAX_DEPTH = MAX_JSON_DEPTH
+MAX_ERRORS = 100
+_SPAN_RE = re.compile(r"^(.*):(\d+):(\d+)(?:-(\d+):(\d+))?$", re.S)
+
+
+# =========================================================================== parsing
+
+
+class _SyntaxError(Exception):
+    def __init__(self, message: str, pos: int):
+        self.message, self.pos = message, pos
+
+
+class _Doc:
+    """A parsed JSON text with the source range of every value and key, by pointer."""
+
+    _WS = re.compile(r"[ \t\n\r]*")
+
+    def __init__(self, text: str):
+        self.text = text
+        self.where: dict[str, tuple[int, int]] = {}
+        self.key_at: dict[str, int] = {}
+
+    def parse(self):
+        i = self._ws(0)
+        v, i = self._value(i, "", 0)
+        i = self._ws(i)
+        if i != len(self.text):
+            raise _SyntaxError("extra data after the JSON value", i)
+        return v
+
+    def _ws(self, i: int) -> int:
+        return self._WS.match(self.text, i).end()
+
+    def _value(self, i: int, ptr: str, depth: int):
+        t = self.text
+        if depth > MAX_DEPTH:
+            raise _SyntaxError(f"nested deeper than {MAX_DEPTH} levels", i)
+        if i >= len(t):
+            raise _SyntaxError("expected a value, found the end of the input", i)
+        c = t[i]
+        start = i
+        if c == "{":
+            v, i = self._object(i, ptr, depth)
+        elif c == "[":
+            v, i = self._array(i, ptr, depth)
+        elif c == '"':
+            v, i = self._string(i)
+        elif c == "-" or c.isdigit():
+            v, i = self._number(i)
+        elif t.startswith("true", i):
+            v, i = True, i + 4
+        elif t.startswith("false", i):
+            v, i = False, i + 5
+        elif t.startswith("null", i):
+            v, i = None, i + 4
+        else:
+            for word, rep in (("NaN", "nan"), ("Infinity", "inf"), ("-Infinity", "-inf")):
+                if t.startswith(word, i):
+                    raise _SyntaxError(f"{word} is not JSON; write the string \"{rep}\"", i)
+            raise _SyntaxError(f"expected a value, found {t[i]!r}", i)
+        self.where[ptr] = (start, i)
+        return v, i
+
+    def _string(self, i: int):
+        try:
+            s, end = scanstring(self.text, i + 1, True)
+        except json.JSONDecodeError as e:
+            raise _SyntaxError(e.msg, e.pos) from None
+        if any(0xD800 <= ord(ch) <= 0xDFFF for ch in s):
+            raise _SyntaxError("a string holds a lone surrogate escape, which is not text", i)
+        return s, end
+
+    def _number(self, i: int):
+        if self.text.startswith("-Infinity", i):
+            raise _SyntaxError("-Infinity is not JSON; write the string \"-inf\"", i)
+        m = NUMBER_RE.match(self.text, i)
+        if m is None:
+            raise _SyntaxError("a malformed number", i)
+        whole, frac, exp = m.groups()
+        lit = m.group(0)
+        if frac or exp:
+            v = float(lit)
+            if math.isinf(v):
+                raise _SyntaxError(f"{lit} is beyond the range of a double; write \"inf\" or "
+                                   "\"-inf\" for an infinity", i)
+        elif whole == "-0":
+            v = -0.0
+        elif len(whole) > 40:
+            raise _SyntaxError(f"the integer {lit[:20]}... is too long", i)
+        else:
+            v = int(lit)
+        return v, m.end()
+
+    def _object(self, i: int, ptr: str, depth: int):
+        t = self.text
+        out: dict = {}
+        i = self._ws(i + 1)
+        if i < len(t) and t[i] == "}":
+            return out, i + 1
+        while True:
+            if i >= len(t) or t[i] != '"':
+                raise _SyntaxError("expected a key string in double quotes", i)
+            kstart = i
+            key, i = self._string(i)
+            sub = f"{ptr}/{key.replace('~', '~0').replace('/', '~1')}"
+            if key in out:
+                raise _SyntaxError(f"duplicate key {key!r}", kstart)
+            self.key_at[sub] = kstart
+            i = self._ws(i)
+            if i >= len(t) or t[i] != ":":
+                raise _SyntaxError("expected ':' after the key", i)
+            i = self._ws(i + 1)
+            out[key], i = self._value(i, sub, depth + 1)
+            i = self._ws(i)
+            if i < len(t) and t[i] == ",":
+                i = self._ws(i + 1)
+                continue
+            if i < len(t) and t[i] == "}":
+                return out, i + 1
+            raise _SyntaxError("expected ',' or '}' in an object", i)
+
+    def _array(self, i: int, ptr: str, depth: int):
+        t = self.text
+        out: list = []
+        i = self._ws(i + 1)
+        if i < len(t) and t[i] == "]":
+            return out, i + 1
+        while True:
+            v, i = self._value(i, f"{ptr}/{len(out)}", depth + 1)
+            out.append(v)
+            i = self._ws(i)
+            if i < len(t) and t[i] == ",":
+                i = self._ws(i + 1)
+                continue
+            if i < len(t) and t[i] == "]":
+                return out, i + 1
+            raise _SyntaxError("expected ',' or ']' in an array", i)
+
+
+# =========================================================================== the schema's findings, in words
+
+
+@lru_cache(maxsize=1)
+def _schema():
+    """The shipped schema, its validator, and what its named parts are in words."""
+    import jsonschema
+    schema = json.loads(SCHEMA_PATH.read_text(encoding="utf-8"))
+    defs = schema["$defs"]
+    words = {
+        id(schema): "a matc-graph object",
+        id(defs["material"]): "a material object",
+        id(defs["fragment"]): "a fragment object",
+        id(defs["real"]): 'a number or one of "nan", "inf", "-inf", "-0.0"',
+        id(defs["id"]): f'a fragment id (an integer 0..{defs["id"]["maximum"]})',
+        id(defs["link"]): f'a fragment id (an integer 0..{defs["id"]["maximum"]}) or null',
+        id(defs["node"]): "a node id (an integer 0..4294967295) or null",
+        id(defs["span"]): 'a span "file:line:col-end_line:end_col"',
+        id(defs["matrix"]): "an array of 16 numbers",
+        id(defs["ramp_points"]): "an array of ramp points",
+        id(defs["ramp_points"]["items"]): 'a ramp point {"pos", "red", "green", "blue"}',
+    }
+    return jsonschema.Draft202012Validator(schema), words
+
+
+_TYPE_WORDS = {"object": "an object", "array": "an array", "string": "a string", "boolean": "true or false",
+               "integer": "an integer", "number": "a number", "null": "null"}
+
+
+def _words(sub, named: dict) -> str:
+    """What schema ``sub`` asks for, in words."""
+    if id(sub) in named:
+        return named[id(sub)]
+    if not isinstance(sub, dict):
+        return "nothing"            # the schema "false"
+    if "const" in sub:
+        return json.dumps(sub["const"])
+    if "enum" in sub:
+        return "one of " + ", ".join(json.dumps(x) for x in sub["enum"])
+    if "anyOf" in sub:
+        return " or ".join(_words(s, named) for s in sub["anyOf"])
+    if "$ref" in sub:
+        return named.get(id(_resolve(sub["$ref"])), "a value of another kind")
+    t = sub.get("type")
+    if t == "integer" and "minimum" in sub and "maximum" in sub:
+        return f"an integer {sub['minimum']}..{sub['maximum']}"
+    return _TYPE_WORDS.get(t, "a value of another kind")
+
+
+def _resolve(ref: str):
+    validator, _ = _schema()
+    node = validator.schema
+    for part in ref.lstrip("#/").split("/"):
+        node = node[part]
+    return node
+
+
+def _desc(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if v is None:
+        return "null"
+    if isinstance(v, dict):
+        return "an object"
+    if isinstance(v, list):
+        return f"an array of {len(v)}"
+    return json.dumps(v, ensure_ascii=False) if isinstance(v, str) else repr(v)
+
+
+def _pointer(path) -> str:
+    return "".join("/" + str(p).replace("~", "~0").replace("/", "~1") for p in path)
+
+
+def _findings(value) -> list[tuple[str, bool, str]]:
+    """(pointer, at the key rather than the value, message) for each way ``value``
+    breaks the schema."""
+    validator, named = _schema()
+    out = []
+    for e in validator.iter_errors(value):
+        if len(out) >= MAX_ERRORS:
+            break
+        ptr = _pointer(e.absolute_path)
+        if e.validator == "additionalProperties":
+            allowed = list(e.schema.get("properties", {}))
+            for k in e.instance:
+                if k not in allowed:
+                    out.append((f"{ptr}/{_pointer([k])[1:]}", True,
+                                f"unknown key {k!r}; expected {', '.join(map(repr, allowed))}"))
+        elif e.validator == "required":
+            missing = [k for k in e.validator_value if k not in e.instance]
+            for k in missing:
+                what = " (the fragment type)" if k == "fragment" else ""
+                out.append((ptr, False, f"missing key {k!r}{what}"))
+        elif list(e.absolute_path) == ["version"]:
+            out.append((ptr, False, f"this matc reads version {VERSION}, got {_desc(e.instance)}"))
+        else:
+            out.append((ptr, False, f"expected {_words(e.schema, named)}, got {_desc(e.instance)}"))
+    return out
+
+
+# =========================================================================== reading
+
+
+class _Reader:
+    def __init__(self, text: str, source: str, doc: _Doc):
+        self.source, self.doc = source, doc
+        self.lines = [0] + [m.end() for m in re.finditer("\n", text)]
+        self.diags: list[Diagnostic] = []
+
+    def span_at(self, start: int, end: int) -> Span:
+        def lc(off):
+            line = bisect_right(self.lines, off)
+            return line, off - self.lines[line - 1] + 1
+        l1, c1 = lc(start)
+        l2, c2 = lc(max(end, start + 1))
+        return Span(self.source, l1, c1, l2, c2)
+
+    def span_of(self, ptr: str) -> Span:
+        """Where the value at ``ptr`` is in the document: the location of a
+        fragment or material that carries no "span" of its own, so that what
+        later stages find in it (E201, E206, ...) points into the JSON."""
+        start, end = self.doc.where.get(ptr, (0, 0))
+        return self.span_at(start, end)
+
+    def fail(self, ptr: str, message: str, key: bool = False) -> None:
+        if len(self.diags) >= MAX_ERRORS:
+            return
+        if key and ptr in self.doc.key_at:
+            start = self.doc.key_at[ptr]
+            end = start + 1
+        else:
+            start, end = self.doc.where.get(ptr, (0, 0))
+        self.diags.append(diag("E503", f"at {ptr or '/'}: {message}", self.span_at(start, end)))
+
+    # ----------------------------------------------------------- a document the schema accepted
+
+    def real(self, v, ptr) -> Optional[float]:
+        if isinstance(v, str):
+            return SPECIAL_REALS[v]
+        try:
+            return float(v)
+        except OverflowError:
+            self.fail(ptr, f"{v} is beyond the range of a double")
+            return None
+
+    def field(self, wf, v, ptr):
+        k = wf.kind
+        if k == REAL:
+            return self.real(v, ptr)
+        if k == ENUM:
+            if isinstance(v, str):
+                return wf.enum[v.upper()]
+            try:
+                return wf.enum(int(v))
+            except ValueError:
+                return int(v)       # a value the protocol does not define: the validator's
+        if k == NODE:
+            return NO_NODE if v is None else int(v)
+        if k == REF:
+            return None if v is None else int(v)
+        if k == MATRIX16:
+            return tuple(self.real(x, f"{ptr}/{i}") for i, x in enumerate(v))
+        if k == RAMP_POINTS:
+            return tuple(RampPoint(*(self.real(p[c], f"{ptr}/{i}/{c}") for c in POINT_KEYS))
+                         for i, p in enumerate(v))
+        return v
+
+    def span_field(self, v: str) -> Span:
+        f, l1, c1, l2, c2 = _SPAN_RE.match(v).groups()
+        l1, c1 = int(l1), int(c1)
+        return Span(f, l1, c1, int(l2) if l2 else l1, int(c2) if c2 else c1 + 1)
+
+    def program(self, d: dict) -> Program:
+        mats = tuple(self.material(m, f"/materials/{i}") for i, m in enumerate(d["materials"]))
+        # A document written with spans names the input its spans point into.
+        return Program(mats, d.get("source", self.source))
+
+    def material(self, m: dict, ptr: str) -> Material:
+        frags: dict = {}
+        for i, f in enumerate(m["fragments"]):
+            fp = f"{ptr}/fragments/{i}"
+            gid = int(f["id"])
+            if gid in frags:
+                self.fail(f"{fp}/id", f"id {gid} is used by an earlier fragment of this material")
+                continue
+            frags[gid] = self.fragment(f, fp)
+        span = self.span_field(m["span"]) if "span" in m else self.span_of(ptr)
+        return Material(m["name"], frags, span=span)
+
+    def fragment(self, f: dict, ptr: str):
+        cls = FRAGMENT_CLASSES[TYPES_BY_NAME[f["fragment"]]]
+        kwargs = {wf.name: self.field(wf, f[wf.name], f"{ptr}/{wf.name}")
+                  for wf in wire_fields(cls) if wf.name in f}
+        if "name" in f:
+            kwargs["name"] = f["name"]
+        kwargs["span"] = self.span_field(f["span"]) if "span" in f else self.span_of(ptr)
+        return cls(**kwargs)
+
+
+def from_json(text, source: str = "<json>") -> tuple[Program, list[Diagnostic]]:
+    """Read a matc-graph document.  Never raises; on any E503 the program is empty."""
+    empty = Program((), source)
+    if isinstance(text, (bytes, bytearray, memoryview)):
+        try:
+            text = bytes(text).decode("utf-8")
+        except UnicodeDecodeError as e:
+            return empty, [diag("E503", f"the input is not UTF-8 text (byte {e.start})",
+                                Span(source, 1, 1, 1, 2))]
+    if text.startswith("\ufeff"):
+        text = text[1:]           # a byte-order mark is not part of the document
+    doc = _Doc(text)
+    reader = _Reader(text, source, doc)
+    try:
+        value = doc.parse()
+    except _SyntaxError as e:
+        return empty, [diag("E503", f"not valid JSON: {e.message}", reader.span_at(e.pos, e.pos + 1))]
+    for ptr, key, message in _findings(value):
+        reader.fail(ptr, message, key)
+    if reader.diags:
+        return empty, sorted(reader.diags, key=Diagnostic.sort_key)
+    program = reader.program(value)
+    if reader.diags:
+        return empty, sorted(reader.diags, key=Diagnostic.sort_key)
+    return program, []
