@@ -21,12 +21,13 @@ from json.decoder import scanstring
 from json.scanner import NUMBER_RE
 from typing import Optional
 
-from matc.backends.json_graph import (POINT_KEYS, SCHEMA_PATH, SPECIAL_REALS, TYPES_BY_NAME,
+from matc.backends.json_graph import (POINT_KEYS, SPECIAL_REALS, TYPES_BY_NAME,
                                       VERSION)
 from matc.diagnostics import Diagnostic, diag
 from matc.ir.fragments import (ENUM, FRAGMENT_CLASSES, MATRIX16, NODE, NO_NODE, RAMP_POINTS, REAL, REF,
                                Material, Program, RampPoint, Span, wire_fields)
 from matc.limits import MAX_JSON_DEPTH
+from matc.readers import schema_check
 
 MAX_DEPTH = MAX_JSON_DEPTH
 MAX_ERRORS = 100
@@ -171,13 +172,15 @@ class _Doc:
 # =========================================================================== the schema's findings, in words
 
 
+_SCHEMA = "matc-graph.schema.json"
+
+
 @lru_cache(maxsize=1)
-def _schema():
-    """The shipped schema, its validator, and what its named parts are in words."""
-    import jsonschema
-    schema = json.loads(SCHEMA_PATH.read_text(encoding="utf-8"))
+def _named() -> dict:
+    """The words for the schema's named parts."""
+    schema = schema_check.validator(_SCHEMA).schema
     defs = schema["$defs"]
-    words = {
+    return {
         id(schema): "a matc-graph object",
         id(defs["material"]): "a material object",
         id(defs["fragment"]): "a fragment object",
@@ -190,39 +193,6 @@ def _schema():
         id(defs["ramp_points"]): "an array of ramp points",
         id(defs["ramp_points"]["items"]): 'a ramp point {"pos", "red", "green", "blue"}',
     }
-    return jsonschema.Draft202012Validator(schema), words
-
-
-_TYPE_WORDS = {"object": "an object", "array": "an array", "string": "a string", "boolean": "true or false",
-               "integer": "an integer", "number": "a number", "null": "null"}
-
-
-def _words(sub, named: dict) -> str:
-    """What schema ``sub`` asks for, in words."""
-    if id(sub) in named:
-        return named[id(sub)]
-    if not isinstance(sub, dict):
-        return "nothing"            # the schema "false"
-    if "const" in sub:
-        return json.dumps(sub["const"])
-    if "enum" in sub:
-        return "one of " + ", ".join(json.dumps(x) for x in sub["enum"])
-    if "anyOf" in sub:
-        return " or ".join(_words(s, named) for s in sub["anyOf"])
-    if "$ref" in sub:
-        return named.get(id(_resolve(sub["$ref"])), "a value of another kind")
-    t = sub.get("type")
-    if t == "integer" and "minimum" in sub and "maximum" in sub:
-        return f"an integer {sub['minimum']}..{sub['maximum']}"
-    return _TYPE_WORDS.get(t, "a value of another kind")
-
-
-def _resolve(ref: str):
-    validator, _ = _schema()
-    node = validator.schema
-    for part in ref.lstrip("#/").split("/"):
-        node = node[part]
-    return node
 
 
 def _desc(v) -> str:
@@ -244,27 +214,21 @@ def _pointer(path) -> str:
 def _findings(value) -> list[tuple[str, bool, str]]:
     """(pointer, at the key rather than the value, message) for each way ``value``
     breaks the schema."""
-    validator, named = _schema()
+    named, root = _named(), schema_check.validator(_SCHEMA).schema
     out = []
-    for e in validator.iter_errors(value):
-        if len(out) >= MAX_ERRORS:
-            break
-        ptr = _pointer(e.absolute_path)
-        if e.validator == "additionalProperties":
-            allowed = list(e.schema.get("properties", {}))
-            for k in e.instance:
-                if k not in allowed:
-                    out.append((f"{ptr}/{_pointer([k])[1:]}", True,
-                                f"unknown key {k!r}; expected {', '.join(map(repr, allowed))}"))
-        elif e.validator == "required":
-            missing = [k for k in e.validator_value if k not in e.instance]
-            for k in missing:
-                what = " (the fragment type)" if k == "fragment" else ""
-                out.append((ptr, False, f"missing key {k!r}{what}"))
-        elif list(e.absolute_path) == ["version"]:
-            out.append((ptr, False, f"this matc reads version {VERSION}, got {_desc(e.instance)}"))
+    for p in schema_check.problems(_SCHEMA, value, MAX_ERRORS):
+        ptr = _pointer(p.at)
+        if p.kind == "unknown-key":
+            allowed = ", ".join(map(repr, p.schema.get("properties", {})))
+            out.append((ptr, True, f"unknown key {p.detail!r}; expected {allowed}"))
+        elif p.kind == "missing-key":
+            what = " (the fragment type)" if p.detail == "fragment" else ""
+            out.append((ptr, False, f"missing key {p.detail!r}{what}"))
+        elif p.at == ("version",):
+            out.append((ptr, False, f"this matc reads version {VERSION}, got {_desc(p.detail)}"))
         else:
-            out.append((ptr, False, f"expected {_words(e.schema, named)}, got {_desc(e.instance)}"))
+            out.append((ptr, False, f"expected {schema_check.words(p.schema, named, root)}, "
+                                    f"got {_desc(p.detail)}"))
     return out
 
 

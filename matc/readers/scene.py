@@ -29,6 +29,7 @@ import math
 import os
 import re
 from dataclasses import dataclass, field
+from functools import lru_cache
 from json.decoder import scanstring
 from typing import Mapping, Optional
 
@@ -38,6 +39,7 @@ from matc.diagnostics import Diagnostic, MatcError, dedupe, diag
 from matc.display import display, display_path
 from matc.ir.fragments import NO_NODE, Alternative, Geometry, Material, Output, Span, Texture, links, relink
 from matc.limits import MAX_JSON_DEPTH, MAX_TEXT_BYTES
+from matc.readers import schema_check
 
 SIDES = ("front", "back")
 
@@ -114,13 +116,12 @@ def _kind(v) -> str:
     if isinstance(v, str):
         return f"the string \"{display(v)}\""
     if isinstance(v, (int, float)):
-        return "a number"
-    return "an object" if isinstance(v, dict) else "an array"
+        shown = repr(v)
+        return shown if len(shown) <= 20 else "a number"
+    return "an object" if isinstance(v, dict) else f"an array of {len(v)}"
 
 
 def _num(v, at, finite: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise _Bad(f"{_name(at)} must be a number, not {_kind(v)}", at)
     try:
         x = float(v)
     except OverflowError:                 # an integer of hundreds of digits: as 1e400 reads
@@ -131,16 +132,14 @@ def _num(v, at, finite: bool = False) -> float:
 
 
 def _vec3(v, at, finite: bool = False):
-    if not isinstance(v, list) or len(v) != 3:
-        raise _Bad(f"{_name(at)} must be a list of three numbers", at)
     return tuple(_num(x, (*at, i), finite) for i, x in enumerate(v))
 
 
 def _color(v, at):
     """A colour of a light, the environment or an animation: finite numbers."""
-    if isinstance(v, (int, float)) and not isinstance(v, bool):
-        return (_num(v, at, finite=True),) * 3
-    return _vec3(v, at, finite=True)
+    if isinstance(v, list):
+        return _vec3(v, at, finite=True)
+    return (_num(v, at, finite=True),) * 3
 
 
 def _direction(v, at, what: str):
@@ -150,39 +149,62 @@ def _direction(v, at, what: str):
         raise _Bad(e.diagnostics[0].message, at) from None
 
 
+def _not_a_node(node, at) -> _Bad:
+    shown = _kind(node) if not isinstance(node, (int, float)) or isinstance(node, bool) else "the number"
+    return _Bad(f"bitmaps: {shown} is not a node id (an integer from 0 to {NO_NODE - 1})", at)
+
+
 def _node_id(node, at) -> int:
-    """A bitmap node id: an integer (or a string of digits) below NO_NODE."""
-    n = None
-    if isinstance(node, int) and not isinstance(node, bool):
-        n = node
-    elif isinstance(node, float) and node.is_integer():
-        n = int(node)
-    elif isinstance(node, str) and node.isascii() and node.isdigit() and len(node) <= 10:
-        n = int(node)
-    if n is None or not 0 <= n < NO_NODE:
-        shown = _kind(node) if not isinstance(node, (int, float)) or isinstance(node, bool) else "the number"
-        raise _Bad(f"bitmaps: {shown} is not a node id (an integer from 0 to {NO_NODE - 1})", at)
+    """A bitmap node id the schema let through (an integer, or a string of at
+    most 10 digits): below NO_NODE, which a pattern cannot say."""
+    n = int(node)
+    if not 0 <= n < NO_NODE:
+        raise _not_a_node(node, at)
     return n
 
 
-def _obj(v, at, keys):
-    if not isinstance(v, dict):
-        raise _Bad(f"{_name(at)} must be an object", at)
-    extra = sorted(set(v) - set(keys))
-    if extra:
-        raise _Bad(f"{_name(at)} has unknown key '{display(extra[0])}' (allowed: {', '.join(keys)})",
-                   (*at, extra[0]))
-    return v
-
-
-def _file(base: str, p, at) -> str:
-    if not isinstance(p, str) or not p:
-        raise _Bad(f"{_name(at)} must be a file name", at)
+def _file(base: str, p: str) -> str:
     return p if os.path.isabs(p) else os.path.normpath(os.path.join(base, p))
 
 
-_KEYS = ("$schema", "version", "outputs", "layers", "bitmaps", "alternative", "alternatives", "lights",
-         "environment", "normal", "view", "up", "time", "animations")
+_SCHEMA = "matc-scene.schema.json"
+
+
+@lru_cache(maxsize=1)
+def _named() -> dict:
+    """The words for the scene schema's named parts."""
+    root = schema_check.validator(_SCHEMA).schema
+    defs = root["$defs"]
+    props = root["properties"]
+    return {
+        id(root): "an object",
+        id(defs["vec3"]): "a list of three numbers",
+        id(defs["color"]): "a number or a list of three numbers",
+        id(defs["layerSource"]): (f"a layer source ({', '.join(POINT_LAYERS)}), a number, a list of three "
+                                  "numbers or null"),
+        id(props["outputs"]): "a list of labels or an object label -> sides",
+        id(props["layers"]): "a list of names or an object name -> source",
+        id(props["bitmaps"]): "a list of node ids or an object node id -> image file",
+    }
+
+
+def _schema_problem(d) -> Optional[_Bad]:
+    """The first way ``d`` breaks the shipped scene schema, in words."""
+    root = schema_check.validator(_SCHEMA).schema
+    bitmap_ids = (root["properties"]["bitmaps"]["oneOf"][0]["items"],
+                  root["properties"]["bitmaps"]["oneOf"][1]["propertyNames"])
+    for p in schema_check.problems(_SCHEMA, d, limit=1):
+        where = _name(p.at[:-1]) if p.kind == "unknown-key" else _name(p.at)
+        if p.kind == "unknown-key":
+            allowed = ", ".join(p.schema.get("properties", {}))
+            return _Bad(f"{where} has unknown key '{display(p.detail)}' (allowed: {allowed})", p.at)
+        if p.kind == "missing-key":
+            return _Bad(f"{where} needs a '{display(p.detail)}'", p.at)
+        if any(p.schema is part for part in bitmap_ids):
+            return _not_a_node(p.detail, p.at)
+        return _Bad(f"{where} must be {schema_check.words(p.schema, _named(), root)}, not {_kind(p.detail)}",
+                    p.at)
+    return None
 
 
 def parse_scene(data, path: str = "<scene>", text: Optional[str] = None) -> Scene:
@@ -190,37 +212,36 @@ def parse_scene(data, path: str = "<scene>", text: Optional[str] = None) -> Scen
     ``text``: the JSON it was decoded from, so the error can point into it."""
     try:
         _check_strings(data, text)
+        bad = _schema_problem(data)
+        if bad is not None:
+            raise bad
         return Scene(**_scene_fields(data, path))
     except _Bad as e:
         span = _locate(text, e.at, path) if text is not None else None
         raise MatcError([diag("E702", str(e) if span else f"{display_path(path)}: {e}", span)]) from None
 
 
-def _scene_fields(d, path: str) -> dict:
+def _scene_fields(d: dict, path: str) -> dict:
+    """The Scene's fields from a document the schema accepted: what is left to
+    check is what a schema cannot say (finite numbers, a direction that is not
+    zero, a node id below 0xFFFFFFFF)."""
     base = os.path.dirname(os.path.abspath(path)) if not path.startswith("<") else os.getcwd()
-    d = _obj(d, (), _KEYS)
-    version = d.get("version", 1)
-    if isinstance(version, bool) or version != 1:
-        raise _Bad(f"version {_kind(version) if not isinstance(version, (int, float)) else version} is not "
-                   "one this matc reads (1)", ("version",))
     kw: dict = {"path": path}
     if "outputs" in d:
-        kw["outputs"] = _outputs(d["outputs"])
+        o = d["outputs"]
+        kw["outputs"] = ({x: frozenset(SIDES) for x in o} if isinstance(o, list)
+                         else {label: frozenset(sides) for label, sides in o.items()})
     if "layers" in d:
         kw["layers"] = _layers(d["layers"])
     if "bitmaps" in d:
-        kw["bitmaps"] = _bitmaps(d["bitmaps"], base)
+        b = d["bitmaps"]
+        kw["bitmaps"] = ({_node_id(x, ("bitmaps", i)): None for i, x in enumerate(b)} if isinstance(b, list)
+                         else {_node_id(node, ("bitmaps", node)): None if f is None else _file(base, f)
+                               for node, f in b.items()})
     if "alternative" in d:
-        if d["alternative"] not in ("a", "b", "auto"):
-            raise _Bad("alternative must be \"a\", \"b\" or \"auto\"", ("alternative",))
         kw["alternative"] = d["alternative"]
     if "alternatives" in d:
-        alts = d["alternatives"]
-        _obj(alts, ("alternatives",), alts if isinstance(alts, dict) else ())
-        for k, v in alts.items():
-            if v not in ("a", "b"):
-                raise _Bad(f"{_name(('alternatives', k))} must be \"a\" or \"b\"", ("alternatives", k))
-        kw["alternatives"] = dict(alts)
+        kw["alternatives"] = dict(d["alternatives"])
     if "lights" in d:
         kw["lights"] = _lights(d["lights"])
     if "environment" in d:
@@ -231,94 +252,46 @@ def _scene_fields(d, path: str) -> dict:
     if "time" in d:
         kw["time"] = _num(d["time"], ("time",), finite=True)
     if "animations" in d:
-        an = d["animations"]
-        if not isinstance(an, dict):
-            raise _Bad("animations must be an object label -> value", ("animations",))
-        kw["animations"] = {k: _color(v, ("animations", k)) for k, v in an.items()}
+        kw["animations"] = {k: _color(v, ("animations", k)) for k, v in d["animations"].items()}
     return kw
-
-
-def _outputs(o) -> dict:
-    if isinstance(o, list):
-        for i, x in enumerate(o):
-            if not isinstance(x, str):
-                raise _Bad("outputs must list output labels (strings)", ("outputs", i))
-        return {x: frozenset(SIDES) for x in o}
-    if not isinstance(o, dict):
-        raise _Bad("outputs must be a list of labels or an object label -> sides", ("outputs",))
-    outs = {}
-    for label, sides in o.items():
-        if not isinstance(sides, list) or not all(s in SIDES for s in sides):
-            raise _Bad(f"{_name(('outputs', label))} must list sides (\"front\", \"back\")", ("outputs", label))
-        outs[label] = frozenset(sides)
-    return outs
 
 
 def _layers(la) -> dict:
     if isinstance(la, list):
-        for i, x in enumerate(la):
-            if not (isinstance(x, str) and x):
-                raise _Bad("layers must list layer names", ("layers", i))
         return {x: None for x in la}
-    if not isinstance(la, dict):
-        raise _Bad("layers must be a list of names or an object name -> source", ("layers",))
     layers = {}
     for name, src in la.items():
-        at = ("layers", name)
-        if src is None:
-            layers[name] = None
-        elif isinstance(src, str):
-            if src not in POINT_LAYERS:
-                raise _Bad(f"{_name(at)}: '{display(src)}' is not a layer source ({', '.join(POINT_LAYERS)})", at)
+        if src is None or isinstance(src, str):
             layers[name] = src
-        elif isinstance(src, (int, float)) and not isinstance(src, bool):
-            layers[name] = (_num(src, at),)       # any number: a layer stands for surface values
+        elif isinstance(src, list):
+            layers[name] = _vec3(src, ("layers", name))
         else:
-            layers[name] = _vec3(src, at)
+            layers[name] = (_num(src, ("layers", name)),)   # any number: a layer stands for surface values
     return layers
 
 
-def _bitmaps(b, base: str) -> dict:
-    if isinstance(b, list):
-        return {_node_id(x, ("bitmaps", i)): None for i, x in enumerate(b)}
-    if not isinstance(b, dict):
-        raise _Bad("bitmaps must be a list of node ids or an object node id -> image file", ("bitmaps",))
-    return {_node_id(node, ("bitmaps", node)): None if f is None else _file(base, f, ("bitmaps", node))
-            for node, f in b.items()}
-
-
-def _lights(ls) -> tuple:
-    if not isinstance(ls, list):
-        raise _Bad("lights must be a list", ("lights",))
+def _lights(ls: list) -> tuple:
     lights = []
-    for i, l in enumerate(ls):
+    for i, light in enumerate(ls):
         at = ("lights", i)
-        l = _obj(l, at, ("type", "direction", "position", "color"))
-        kind = l.get("type", "directional")
+        kind = light.get("type", "directional")
         if kind == "directional":
-            vec = _direction(l.get("direction", [0, 0, 1]), (*at, "direction"), "light direction")
-        elif kind == "point":
-            if "position" not in l:
-                raise _Bad(f"{_name(at)}: a point light needs a position", at)
-            vec = _vec3(l["position"], (*at, "position"), finite=True)
+            vec = _direction(light.get("direction", [0, 0, 1]), (*at, "direction"), "light direction")
         else:
-            raise _Bad(f"{_name(at)}.type must be \"directional\" or \"point\"", (*at, "type"))
-        lights.append(LightSource(kind, vec, _color(l.get("color", [1, 1, 1]), (*at, "color"))))
+            vec = _vec3(light["position"], (*at, "position"), finite=True)
+        lights.append(LightSource(kind, vec, _color(light.get("color", [1, 1, 1]), (*at, "color"))))
     return tuple(lights)
 
 
-def _environment(e, base: str) -> Environment:
+def _environment(e: dict, base: str) -> Environment:
     at = ("environment",)
-    e = _obj(e, at, ("type", "color", "zenith", "ground", "file"))
     kind = e.get("type", "uniform")
     if kind == "uniform":
         return Environment("uniform", color=_color(e.get("color", 0.2), (*at, "color")))
     if kind == "sky":
         return Environment("sky", zenith=_color(e.get("zenith", [0.6, 0.7, 0.9]), (*at, "zenith")),
                            ground=_color(e.get("ground", [0.2, 0.18, 0.15]), (*at, "ground")))
-    if kind == "image":
-        return Environment("image", file=_file(base, e.get("file"), (*at, "file")))
-    raise _Bad("environment.type must be \"uniform\", \"sky\" or \"image\"", (*at, "type"))
+    return Environment("image", file=_file(base, e["file"]))
 
 
 _SURROGATE = re.compile("[\ud800-\udfff]")
