@@ -310,7 +310,7 @@ def test_on_pass_sees_every_pass_and_o0_keeps_the_graph(m):
     assert [s[0] for s in seen] == ["validate", "detect-cycles", "prune", "fold", "prune", "merge"]
     assert seen[-1][1] == len(out.fragments)
     o0, _ = run_pipeline(m, optimise=False)
-    assert o0 is m
+    assert o0 == m and o0.checked
 
 
 # Every identity candidate (and near miss) next to a surface value, under many

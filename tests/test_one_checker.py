@@ -77,7 +77,7 @@ def test_an_image_environment_needs_a_file_by_the_schema():
         parse_scene(bad, "s.json", json.dumps(bad))
     assert e.value.diagnostics[0].code == "E702" and "'file'" in e.value.diagnostics[0].message
     with pytest.raises(jsonschema.ValidationError):
-        jsonschema.validate(bad, schema_check.validator("matc-scene.schema.json").schema)
+        jsonschema.validate(bad, schema_check.schema("matc-scene.schema.json"))
 
 
 def test_scene_messages_keep_line_and_column():

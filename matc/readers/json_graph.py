@@ -178,7 +178,7 @@ _SCHEMA = "matc-graph.schema.json"
 @lru_cache(maxsize=1)
 def _named() -> dict:
     """The words for the schema's named parts."""
-    schema = schema_check.validator(_SCHEMA).schema
+    schema = schema_check.schema(_SCHEMA)
     defs = schema["$defs"]
     return {
         id(schema): "a matc-graph object",
@@ -214,7 +214,7 @@ def _pointer(path) -> str:
 def _findings(value) -> list[tuple[str, bool, str]]:
     """(pointer, at the key rather than the value, message) for each way ``value``
     breaks the schema."""
-    named, root = _named(), schema_check.validator(_SCHEMA).schema
+    named, root = _named(), schema_check.schema(_SCHEMA)
     out = []
     for p in schema_check.problems(_SCHEMA, value, MAX_ERRORS):
         ptr = _pointer(p.at)

@@ -173,7 +173,7 @@ _SCHEMA = "matc-scene.schema.json"
 @lru_cache(maxsize=1)
 def _named() -> dict:
     """The words for the scene schema's named parts."""
-    root = schema_check.validator(_SCHEMA).schema
+    root = schema_check.schema(_SCHEMA)
     defs = root["$defs"]
     props = root["properties"]
     return {
@@ -190,7 +190,7 @@ def _named() -> dict:
 
 def _schema_problem(d) -> Optional[_Bad]:
     """The first way ``d`` breaks the shipped scene schema, in words."""
-    root = schema_check.validator(_SCHEMA).schema
+    root = schema_check.schema(_SCHEMA)
     bitmap_ids = (root["properties"]["bitmaps"]["oneOf"][0]["items"],
                   root["properties"]["bitmaps"]["oneOf"][1]["propertyNames"])
     for p in schema_check.problems(_SCHEMA, d, limit=1):

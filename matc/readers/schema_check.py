@@ -37,11 +37,18 @@ class Problem:
 
 
 @lru_cache(maxsize=None)
+def schema(name: str) -> dict:
+    """The shipped schema ``matc/data/NAME`` (one object: callers name its parts
+    by identity, and jsonschema's findings point at them)."""
+    return json.loads((DATA / name).read_text(encoding="utf-8"))
+
+
+@lru_cache(maxsize=None)
 def validator(name: str):
-    """The validator of the shipped schema ``matc/data/NAME``."""
+    """jsonschema's validator of the shipped schema ``matc/data/NAME`` (imported
+    only when a document has something to report)."""
     import jsonschema
-    schema = json.loads((DATA / name).read_text(encoding="utf-8"))
-    return jsonschema.Draft202012Validator(schema)
+    return jsonschema.Draft202012Validator(schema(name))
 
 
 @lru_cache(maxsize=None)
@@ -51,7 +58,7 @@ def _fast(name: str):
         import jsonschema_rs
     except ImportError:
         return None
-    return jsonschema_rs.validator_for(validator(name).schema)
+    return jsonschema_rs.validator_for(schema(name))
 
 
 def _accepted_at_once(name: str, value) -> bool:
