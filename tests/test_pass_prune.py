@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from matc.ir.fragments import Clamp, Color, Material, Output, View
 from matc.passes import prune_dead
-from matc.passes.prune import live, reachable
+from matc.ir.graph import live, reachable, successors
 
 
 def test_what_stays_is_the_very_fragment():
@@ -15,7 +15,7 @@ def test_what_stays_is_the_very_fragment():
 def test_dangling_links_and_cycles_do_not_break_reachability():
     m = Material("m", {1: Clamp(data=2), 2: Clamp(data=1), 3: Clamp(data=77), 4: Output("color", 1, 3)})
     assert live(m) == {1, 2, 3, 4}
-    assert reachable(m, [2, 55]) == {1, 2}
+    assert reachable(successors(m), [2, 55]) == {1, 2}
 
 
 def test_a_deep_chain_is_walked_without_recursion():

@@ -35,11 +35,11 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from matc.ir.fragments import Blender, BlendType, Clamp, Color, Fragment, Material, Matrix, Output
+from matc.ir.fragments import Blender, BlendType, Clamp, Color, Fragment, Material, Matrix, Output, relink
+from matc.ir.graph import successors, topological_order
 from matc.semantics.arithmetic import clamp as clamp_value, matrix_rows
 from matc.semantics.table import MEANINGS, constant_value, read_fields
 from matc.semantics.xp import SCALAR
-from matc.passes.cycles import relink, topological_order
 
 _ONE = (1.0, 1.0, 1.0)
 _IDENTITY_ROWS = (((0, 1.0),), ((1, 1.0),), ((2, 1.0),))
@@ -130,7 +130,7 @@ def _fold(material: Material) -> tuple[Material, FoldStats, dict[int, tuple]]:
     const: dict[int, tuple] = {}        # id -> value, for fragments now known constant
     new: dict[int, object] = {}
     n_const = n_ident = n_clamp = 0
-    for fid in topological_order(material):
+    for fid in topological_order(successors(material)):
         if not isinstance(frags[fid], Fragment):
             continue
         frag = relink(frags[fid], alias)
