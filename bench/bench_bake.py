@@ -94,7 +94,7 @@ def naive_value(material: ir.Material, root: int, u: float, v: float, ctx: BakeC
                 total = [t + lc * d for t, lc in zip(total, light.color)]
             r = tuple(t + a for t, a in zip(total, ctx.environment.color))
         else:
-            ins = {i: val(i) for i in ir.refs(f)}
+            ins = {i: val(i) for i in ir.links(f)}
             r = constant_value(f, ins)
         memo[fid] = r
         return r

@@ -28,7 +28,7 @@ from matc.backends.wire import EncodeError, encode_material, wire_ids  # noqa: E
 from matc.readers.wire import decode_stream  # noqa: E402
 from matc.diagnostics import CODES, Diagnostic  # noqa: E402
 from matc.ir.fragments import (ENUM, FRAGMENT_CLASSES, MATRIX16, NAME, NODE, RAMP_POINTS, REAL,  # noqa: E402
-                     REF, BOOL, FragmentType, Material, RampPoint, fragment_key, remap_refs,
+                     REF, BOOL, FragmentType, Material, RampPoint, fragment_key, relink,
                      wire_fields)
 
 INTERESTING_BYTES = (0x00, 0x01, 0x02, 0x0A, 0x0F, 0x10, 0x2E, 0x30, 0x31, 0x44, 0x7F, 0x80,
@@ -154,7 +154,7 @@ def random_input(rng: random.Random, pool: list[bytes]) -> bytes:
 
 def _same_up_to_renumbering(m: Material, back: Material) -> bool:
     ids = wire_ids(m)
-    want = {ids[g]: fragment_key(remap_refs(f, ids)) for g, f in m.fragments.items()}
+    want = {ids[g]: fragment_key(relink(f, ids)) for g, f in m.fragments.items()}
     got = {g: fragment_key(f) for g, f in back.fragments.items()}
     return want == got
 

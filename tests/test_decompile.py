@@ -192,7 +192,7 @@ def _repair(m: ir.Material) -> ir.Material:
     new = {}
     for i, f in frags.items():
         changes = {}
-        for name in ir.ref_fields(f):
+        for name in ir.link_fields(f):
             r = getattr(f, name)
             if r in outputs:
                 r = None

@@ -65,7 +65,7 @@ _ARITHMETIC = {FragmentType.BLENDER, FragmentType.CLAMP, FragmentType.MATRIX, Fr
 def _surface(frag, inputs, salt) -> tuple:
     """A fixed value for a surface-dependent fragment: a function of its own
     fields and of its inputs' values (not of graph ids)."""
-    own = ir.fragment_key(ir.remap_refs(frag, {r: None for r in ir.refs(frag)}))
+    own = ir.fragment_key(ir.relink(frag, {r: None for r in ir.links(frag)}))
     seed = repr((salt, own, tuple(triple_bits(v) for v in inputs))).encode()
     h = hashlib.blake2b(seed, digest_size=6).digest()
     return tuple(_SURFACE_POOL[b % len(_SURFACE_POOL)] for b in h[:3])
@@ -84,19 +84,19 @@ def evaluate(material: Material, salt: int = 0) -> list:
                 stack.pop()
                 continue
             frag = frags[fid]
-            todo = [r for r in ir.refs(frag) if r not in value]
+            todo = [r for r in ir.links(frag) if r not in value]
             if todo:
                 stack.extend(todo)
                 continue
             stack.pop()
-            names = ir.ref_fields(frag)
+            names = ir.link_fields(frag)
             ins = [None if getattr(frag, n) is None else value[getattr(frag, n)] for n in names]
             if isinstance(frag, Output):
                 value[fid] = (frag.label, triple_bits(ins[0]), triple_bits(ins[1]))
             elif isinstance(frag, Color):
                 value[fid] = frag.rgb
             elif frag.TYPE in _ARITHMETIC:
-                value[fid] = constant_value(frag, {r: value[r] for r in ir.refs(frag)})
+                value[fid] = constant_value(frag, {r: value[r] for r in ir.links(frag)})
             else:
                 value[fid] = _surface(frag, ins, salt)
     return [value[fid] for fid, f in frags.items() if isinstance(f, Output)]
@@ -224,7 +224,7 @@ def valid_materials(draw, max_fragments: int = 24) -> Material:
         else:  # a copy of an earlier fragment, sometimes with its links re-drawn: food for merge
             f = made[link()]
             if draw(st.booleans()):
-                f = ir.remap_refs(f, {r: link() for r in ir.refs(f)})
+                f = ir.relink(f, {r: link() for r in ir.links(f)})
         made.append(f)
     n_inner = len(made)
 
@@ -241,7 +241,7 @@ def valid_materials(draw, max_fragments: int = 24) -> Material:
     if draw(st.integers(0, 3)):
         # usually, more outputs show every fragment nothing uses yet, so that
         # nearly all of the graph is live and its values are compared
-        used = {r for f in made for r in ir.refs(f)}
+        used = {r for f in made for r in ir.links(f)}
         sinks = [i for i in range(n_inner) if i not in used]
         for j in range(0, len(sinks), 2):
             pair = sinks[j:j + 2]
@@ -251,7 +251,7 @@ def valid_materials(draw, max_fragments: int = 24) -> Material:
     order = draw(st.permutations(range(len(made)))) if draw(st.booleans()) else range(len(made))
     frags = {}
     for i in order:
-        frags[ids[i]] = ir.remap_refs(made[i], {j: ids[j] for j in range(len(made))})
+        frags[ids[i]] = ir.relink(made[i], {j: ids[j] for j in range(len(made))})
     return Material("m", frags)
 
 
@@ -267,7 +267,7 @@ def _assert_nothing_left_to_do(out: Material):
     colors = {fid for fid, f in frags.items() if isinstance(f, Color)}
     for fid, f in frags.items():
         if isinstance(f, (Clamp, Matrix, Ramp)):
-            assert next(iter(ir.refs(f))) not in colors, f
+            assert next(iter(ir.links(f))) not in colors, f
         if isinstance(f, Blender):
             reads = [f.data_a, f.data_b] + ([f.control] if f.type == BlendType.FADE else [])
             assert not all(r in colors for r in reads), f
@@ -283,7 +283,7 @@ def _assert_nothing_left_to_do(out: Material):
         fid = stack.pop()
         if fid not in reached:
             reached.add(fid)
-            stack.extend(ir.refs(frags[fid]))
+            stack.extend(ir.links(frags[fid]))
     assert reached == set(frags)
 
 

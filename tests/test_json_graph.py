@@ -17,7 +17,7 @@ from matc.readers.json_graph import from_json
 from matc.backends.wire import EncodeError, encode_program, wire_ids
 from matc.readers.wire import decode_stream
 from matc.ir.fragments import (Alternative, Blender, Color, Light, Material, NO_NODE, Noise,
-                     Output, Program, Span, Texture, View, fragment_key, remap_refs)
+                     Output, Program, Span, Texture, View, fragment_key, relink)
 from strategies import materials, programs
 from test_wire import golden_programs
 
@@ -33,7 +33,7 @@ def keyed(m: Material) -> dict:
 
 def renumbered(m: Material) -> dict:
     ids = wire_ids(m)
-    return {ids[g]: fragment_key(remap_refs(f, ids)) for g, f in m.fragments.items()}
+    return {ids[g]: fragment_key(relink(f, ids)) for g, f in m.fragments.items()}
 
 
 def load_ok(text: str) -> Program:

@@ -166,7 +166,7 @@ def test_lint_tolerates_graphs_the_validator_rejects():
 
 from hypothesis import given, settings, strategies as st  # noqa: E402
 
-from matc.ir.fragments import FRAGMENT_CLASSES, FragmentType, ref_fields  # noqa: E402
+from matc.ir.fragments import FRAGMENT_CLASSES, FragmentType, link_fields  # noqa: E402
 from matc.ir.printer import format_material  # noqa: E402
 from matc.passes import (detect_cycles, fold_constants, merge_identical, prune_dead,  # noqa: E402
                          validate)
@@ -182,7 +182,7 @@ def tangled(draw):
         t = draw(st.sampled_from(list(FragmentType)))
         base = Color(0.0, 0.0, 0.0) if t == FragmentType.COLOR else \
             Light(LightType.DIRECT) if t == FragmentType.LIGHT else FRAGMENT_CLASSES[t]()
-        links = {n: draw(_ANY_LINK) for n in ref_fields(base)}
+        links = {n: draw(_ANY_LINK) for n in link_fields(base)}
         frags[fid] = FRAGMENT_CLASSES[t](**{**base.__dict__, **links})
     bindings = tuple(Binding(f"b{i}", draw(st.integers(0, 9)), uses=draw(st.integers(0, 1)))
                      for i in range(draw(st.integers(0, 2))))

@@ -81,8 +81,8 @@ def _shape(m: ir.Material) -> list:
             return None
         if fid not in memo:
             f = m.fragments[fid]
-            unlinked = ir.remap_refs(f, {r: None for r in ir.refs(f)})
-            memo[fid] = (ir.fragment_key(unlinked), tuple(key(getattr(f, n)) for n in ir.ref_fields(f)))
+            unlinked = ir.relink(f, {r: None for r in ir.links(f)})
+            memo[fid] = (ir.fragment_key(unlinked), tuple(key(getattr(f, n)) for n in ir.link_fields(f)))
         return memo[fid]
 
     return sorted(repr(key(fid)) for fid, _ in m.outputs())

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from matc.backends.wire import encode_material, encode_program, wire_ids
 from matc.readers.wire import DecodeResult, decode_stream
 from matc.diagnostics import Severity
-from matc.ir.fragments import Color, Material, Output, Span, View, fragment_key, remap_refs
+from matc.ir.fragments import Color, Material, Output, Span, View, fragment_key, relink
 from strategies import materials, programs
 from test_wire import golden_programs
 
@@ -44,7 +44,7 @@ def keyed(m: Material) -> dict:
 
 def renumbered(m: Material) -> dict:
     ids = wire_ids(m)
-    return {ids[g]: fragment_key(remap_refs(f, ids)) for g, f in m.fragments.items()}
+    return {ids[g]: fragment_key(relink(f, ids)) for g, f in m.fragments.items()}
 
 
 # --------------------------------------------------------------------------- basics

@@ -226,7 +226,7 @@ class _Decompiler:
         as 0, black, which is what a missing link reads as)."""
         for i, f in self.frags.items():
             required = _required(f)
-            for name in ir.ref_fields(f):
+            for name in ir.link_fields(f):
                 r = getattr(f, name)
                 key = (i, name)
                 if r is not None and r not in self.frags:
@@ -292,7 +292,7 @@ class _Decompiler:
     def children(self, i):
         """The fragments written inside fragment i's expression."""
         out = []
-        for name in ir.ref_fields(self.frags[i]):
+        for name in ir.link_fields(self.frags[i]):
             r = self.link(i, name)
             if r is None:
                 continue

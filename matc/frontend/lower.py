@@ -219,7 +219,7 @@ class MaterialLowering:
             if i in live or i not in frags:
                 continue
             live.add(i)
-            todo.extend(ir.refs(frags[i]))
+            todo.extend(ir.links(frags[i]))
         named = {self.root_of(n) for at, n in self.refs_at if in_failure(at)}
         return frozenset(self.stand_ins | {i for i in frags if i not in live} | (named - {None}))
 

@@ -416,12 +416,6 @@ def relink(frag, mapping: Mapping[int, Ref]):
     return dataclasses.replace(frag, **changes) if changes else frag
 
 
-# Earlier names, still imported by the evaluator, the GLSL writer and some
-# tests: the same functions, not copies.
-ref_fields = link_fields
-refs = links
-remap_refs = relink
-
 
 def _bits(x: float) -> int:
     # Every NaN is one value: NaN payloads carry no meaning in materials.

@@ -88,5 +88,20 @@ def writable_problems(material: Material) -> list[Diagnostic]:
     return representable(material) + detect_cycles(material)
 
 
+def needed_fragments(material: Material, root: int, reads) -> list[int]:
+    """What ``root`` needs, each fragment after the ones it reads, for the
+    evaluator and the GLSL writer: ``reads(fragment, fid)`` gives the links
+    its value depends on (a fade's control, an alternative's chosen path).
+    A material that cannot be written is a MatcError with the checker's own
+    diagnostics (nothing to do for one the pipeline checked)."""
+    from matc.diagnostics import MatcError
+    from matc.ir.graph import dependencies_first
+    problems = writable_problems(material)
+    if problems:
+        raise MatcError(problems)
+    frags = material.fragments
+    return dependencies_first([root], lambda fid: reads(frags[fid], fid))
+
+
 __all__ = ["PIPELINE", "Pass", "run_pipeline", "validate", "detect_cycles", "prune_dead",
-           "fold_constants", "merge_identical", "writable_problems"]
+           "fold_constants", "merge_identical", "writable_problems", "needed_fragments"]

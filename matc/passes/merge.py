@@ -20,7 +20,7 @@ _REF_SLOTS: dict[type, tuple[int, ...]] = {}
 
 
 def _key(frag, cls: dict) -> tuple:
-    """``fragment_key(remap_refs(frag, cls))`` without building the remapped copy:
+    """``fragment_key(relink(frag, cls))`` without building the remapped copy:
     the key holds each field at its wire position, after the type."""
     key = fragment_key(frag)
     slots = _REF_SLOTS.get(type(frag))

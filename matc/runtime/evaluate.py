@@ -67,7 +67,7 @@ from matc.ir.fragments import Fragment, FragmentType, Geometry, Light, Material,
 from matc.passes.fold import known_constants
 from matc.runtime.noise import NoiseMath
 from matc.semantics.lighting import point_light
-from matc.semantics.table import read_fields, value
+from matc.semantics.table import read_links as reads, value
 
 # --------------------------------------------------------------------------- images
 
@@ -182,39 +182,10 @@ def output_root(material: Material, output: str = "color", side: str = "front") 
     return root
 
 
-def reads(frag: Fragment, fid: int, context: BakeContext) -> list[int]:
-    """The links whose values ``frag``'s value depends on, under ``context``
-    (matc.semantics.table.read_fields)."""
-    refs = (getattr(frag, n) for n in read_fields(frag, fid, context))
-    return [r for r in refs if r is not None]
-
-
 def needed(material: Material, root: int, context: BakeContext) -> list[int]:
-    """The fragments ``root`` needs, inputs before their readers (iterative, so
-    depth is not limited by Python's stack).  A cycle is an E300 error."""
-    frags = material.fragments
-    order: list[int] = []
-    state: dict[int, int] = {}      # 1 on the stack, 2 done
-    stack = [(root, False)]
-    while stack:
-        fid, expanded = stack.pop()
-        if expanded:
-            state[fid] = 2
-            order.append(fid)
-            continue
-        if state.get(fid) == 2:
-            continue
-        if fid not in frags:
-            raise MatcError([diag("E206", f"link to fragment {fid}, which does not exist")])
-        state[fid] = 1
-        stack.append((fid, True))
-        for r in reversed(reads(frags[fid], fid, context)):
-            s = state.get(r)
-            if s == 1:
-                raise MatcError([diag("E300", f"fragment {r} depends on itself", frags[r].span)])
-            if s != 2:
-                stack.append((r, False))
-    return order
+    """The fragments ``root`` needs, inputs before their readers (matc.passes.needed_fragments)."""
+    from matc.passes import needed_fragments
+    return needed_fragments(material, root, lambda frag, fid: reads(frag, fid, context))
 
 
 _ENV_READERS = (Light, Reflection, Transparency)

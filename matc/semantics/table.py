@@ -8,7 +8,7 @@ import functools
 from dataclasses import dataclass
 from typing import Callable, Optional
 
-from matc.ir.fragments import Fragment, FragmentType, ref_fields
+from matc.ir.fragments import Fragment, FragmentType, link_fields
 from matc.semantics import arithmetic, lighting, noise, ramp, surface
 from matc.semantics.alternative import alternative_reads, alternative_value
 from matc.semantics.xp import BLACK, SCALAR
@@ -16,7 +16,7 @@ from matc.semantics.xp import BLACK, SCALAR
 
 @functools.lru_cache(maxsize=None)
 def _link_fields(cls) -> tuple:
-    return ref_fields(cls)
+    return link_fields(cls)
 
 
 def _every_link(frag, fid=None, context=None) -> tuple:
@@ -75,6 +75,12 @@ MEANINGS: dict[FragmentType, Meaning] = {
 def read_fields(frag: Fragment, fid: Optional[int] = None, context=None) -> tuple:
     """The link fields whose values ``frag``'s value depends on (under ``context``)."""
     return MEANINGS[frag.TYPE].reads(frag, fid, context)
+
+
+def read_links(frag: Fragment, fid: Optional[int] = None, context=None) -> list[int]:
+    """The fragments ``frag``'s value depends on (under ``context``): the ids in
+    its read fields, unset links left out (they read as black)."""
+    return [r for r in (getattr(frag, n) for n in read_fields(frag, fid, context)) if r is not None]
 
 
 def value(xp, frag: Fragment, link_value: Callable, fid: Optional[int] = None, context=None):

@@ -13,10 +13,9 @@ from typing import NamedTuple, Optional
 from matc.backends.glsl.names import function_name
 from matc.backends.glsl.record import Recorder
 from matc.backends.glsl.scene import Needs
-from matc.diagnostics import MatcError, diag
 from matc.ir.fragments import Material, Output, Program
 from matc.passes.fold import known_constants
-from matc.semantics.table import read_fields, value
+from matc.semantics.table import read_links, value
 
 
 class SideFunction(NamedTuple):
@@ -28,35 +27,9 @@ class SideFunction(NamedTuple):
 
 
 def order(material: Material, root: int, context) -> list[int]:
-    """Fragments ``root`` needs, each after its inputs (iterative DFS: graphs
-    can be deeper than Python's recursion limit)."""
-    out, state = [], {}
-    stack = [(root, False)]
-    while stack:
-        i, done = stack.pop()
-        if done:
-            if state.get(i) != 2:
-                state[i] = 2
-                out.append(i)
-            continue
-        if state.get(i) == 2:
-            continue
-        frag = material.fragments.get(i)
-        # The pipeline's checks make these impossible; an API caller gets a
-        # diagnostic, not a traceback.
-        if frag is None:
-            raise MatcError([diag("E206", f"link to fragment {i}, which does not exist")])
-        if isinstance(frag, Output):
-            raise MatcError([diag("E211", "a link to an output fragment", frag.span)])
-        state[i] = 1
-        stack.append((i, True))
-        links = (getattr(frag, n) for n in read_fields(frag, i, context))
-        for r in reversed([r for r in links if r is not None]):
-            if state.get(r) == 1:
-                raise MatcError([diag("E300", f"fragment {r} depends on itself", material.fragments[r].span)])
-            if not state.get(r):
-                stack.append((r, False))
-    return out
+    """Fragments ``root`` needs, each after its inputs (matc.passes.needed_fragments)."""
+    from matc.passes import needed_fragments
+    return needed_fragments(material, root, lambda frag, fid: read_links(frag, fid, context))
 
 
 def side_body(material: Material, root: int, needs: Needs, context) -> str:
