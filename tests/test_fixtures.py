@@ -108,8 +108,9 @@ CHECKS = {"validate": validate, "cycles": detect_cycles}
 
 def _graph(out, m) -> str:
     """The printout of ``out``, which a stage made of ``m``: '(unchanged)' where
-    it is the very material, '(as input)' where it prints the same."""
-    if out is m:
+    it is the very material (the pipeline only marks it checked: the same
+    fragments object), '(as input)' where it prints the same."""
+    if out is m or (out.fragments is m.fragments and out.bindings is m.bindings):
         return "(unchanged)\n"
     text = format_material(out)
     return "(as input)\n" if text == format_material(m) else text

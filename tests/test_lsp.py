@@ -100,9 +100,9 @@ async def test_diagnostics_are_matc_lints_and_follow_edits(client, workdir):
     fixed = text.replace("perlni", "perlin")
     assert [(d.code, d.message, d.range.start.line, d.range.start.character) for d in got] == \
         lint_codes(fixed, path)
-    assert [d.code for d in got] == ["E104"]
+    (e104,) = [d for d in got if d.code == "E104"]       # warnings come alongside errors
     kk = fixed.split("\n")[9]
-    assert got[0].range == T.Range(T.Position(9, kk.index("kk")), T.Position(9, kk.index("kk") + 2))
+    assert e104.range == T.Range(T.Position(9, kk.index("kk")), T.Position(9, kk.index("kk") + 2))
 
 
 async def test_syntax_errors_mid_edit_and_recovery(client, workdir):
@@ -271,15 +271,16 @@ async def test_code_actions_fix_what_lint_fix_fixes(client, workdir):
     path = workdir / "fixme.mat"
     text = "material q {\n    unused = rgb(1, 0, 0)\n    l = light(direct_and_ambeint)\n    output color(front: l)\n}\n"
     got = await open_doc(client, path, text)
-    assert {d.code for d in got} == {"E111"}
+    assert {d.code for d in got} == {"E111", "W401"}     # the unused binding, alongside the error
     doc = uri(path)
+    err = next(d for d in got if d.code == "E111")
     actions = await client.text_document_code_action_async(T.CodeActionParams(
-        T.TextDocumentIdentifier(doc), got[0].range, T.CodeActionContext(diagnostics=got)))
+        T.TextDocumentIdentifier(doc), err.range, T.CodeActionContext(diagnostics=[err])))
     quick = [a for a in actions if a.kind == T.CodeActionKind.QuickFix]
     assert [a.title for a in quick] == ["Replace 'direct_and_ambeint' with 'direct_and_ambient'"]
     (e,) = quick[0].edit.changes[doc]
     assert e.new_text == "direct_and_ambient" and e.range.start == T.Position(2, 14)
-    # once the error is gone, lint finds the unused binding, and offers to remove it
+    # once the error is gone, the unused binding is all that is left, and its fix removes it
     edit(client, doc, 2, (2, 14), (2, 32), "direct_and_ambient")
     got = await diagnostics(client, doc, 2)
     assert [d.code for d in got] == ["W401"]

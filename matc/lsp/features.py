@@ -169,7 +169,7 @@ def binding_facts(loaded, material: str, name: str) -> list[str]:
     """What the lowered graph says of a binding: its folded value, the layers
     and bitmaps it reads."""
     from matc.passes.fold import known_constants
-    from matc.passes.prune import reachable
+    from matc.ir.graph import reachable, successors
     m = next((m for m in getattr(loaded, "materials", ()) if m.name == material), None)
     b = m and next((b for b in m.bindings if b.name == name), None)
     if b is None or not isinstance(b.fragment, int) or b.fragment not in m.fragments:
@@ -179,7 +179,7 @@ def binding_facts(loaded, material: str, name: str) -> list[str]:
     if value is not None:
         out.append(f"constant value: `{_fmt_triple(value)}`")
     layers, bitmaps = [], []
-    for fid in sorted(reachable(m, [b.fragment])):
+    for fid in sorted(reachable(successors(m), [b.fragment])):
         f = m.fragments.get(fid)
         if isinstance(f, (Geometry, Texture)):
             layers += [x for x in (f.layer_r, f.layer_g, f.layer_b) if isinstance(x, str) and x]

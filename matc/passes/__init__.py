@@ -92,15 +92,25 @@ def needed_fragments(material: Material, root: int, reads) -> list[int]:
     """What ``root`` needs, each fragment after the ones it reads, for the
     evaluator and the GLSL writer: ``reads(fragment, fid)`` gives the links
     its value depends on (a fade's control, an alternative's chosen path).
-    A material that cannot be written is a MatcError with the checker's own
-    diagnostics (nothing to do for one the pipeline checked)."""
+    Both run any graph they are given (a float32 bake of a ramp at -inf that
+    no wire could carry, for one), so only what makes a graph impossible to
+    evaluate is refused, with the checker's own diagnostics: a link to
+    nothing or to an output (validate.representable) and a cycle."""
     from matc.diagnostics import MatcError
-    from matc.ir.graph import dependencies_first
-    problems = writable_problems(material)
-    if problems:
-        raise MatcError(problems)
+    from matc.ir.fragments import Output
+    from matc.ir.graph import CycleError, dependencies_first
     frags = material.fragments
-    return dependencies_first([root], lambda fid: reads(frags[fid], fid))
+
+    def inputs(fid):
+        got = reads(frags[fid], fid)
+        if any(r not in frags or isinstance(frags[r], Output) for r in got):
+            raise MatcError([d for d in representable(material) if d.code in ("E206", "E211")])
+        return got
+
+    try:
+        return dependencies_first([root], inputs)
+    except CycleError:
+        raise MatcError(detect_cycles(material)) from None
 
 
 __all__ = ["PIPELINE", "Pass", "run_pipeline", "validate", "detect_cycles", "prune_dead",

@@ -225,7 +225,7 @@ def lint_material(material: Material) -> list[Diagnostic]:
     frags = material.fragments
     out = _unused_bindings(material)
     # What failed expressions used is not dead: the errors say what is wrong there.
-    alive = live(material) | reachable(material, material.failed)
+    alive = live(material) | reachable(successors(material), material.failed)
     if material.outputs():      # without outputs, E207 already says everything is dead
         out += _dead(material, alive)
     for fid, f in frags.items():

@@ -159,9 +159,15 @@ def apply_edits(text: str, edits) -> str:
 def fix_source(text: str, path: str, lint: Callable[[str], list]) -> tuple[str, list[Fix]]:
     """``text`` with every fix applied, round after round (``lint(text)`` gives
     the diagnostics of a text); returns the new text and the fixes made."""
+    from matc.diagnostics import has_errors
     made: list[Fix] = []
     for _ in range(MAX_ROUNDS):
-        fixes = fixes_for(lint(text), text, path)
+        diags = lint(text)
+        fixes = fixes_for(diags, text, path)
+        if has_errors(diags):
+            # While names are misspelt, a binding can look unused only because
+            # its user is misspelt ('tnt' for 'tint'): removals wait a round.
+            fixes = [f for f in fixes if f.diagnostic.code != "W401"]
         if not fixes:
             break
         new = apply_edits(text, [e for f in fixes for e in f.edits])
