@@ -151,7 +151,7 @@ def lint(sources, *, input_format: Optional[str] = None, scene=None, select: Opt
     file, as for compile), less what inline suppressions and each file's
     configuration hide (matc-lint(1), CONFIGURATION).  The keywords are
     matc lint's options of the same names (``isolated``: read no
-    configuration file; ``cache``: keep findings in .matc_cache, as the
+    configuration file; ``cache``: keep findings in the user's cache directory, as the
     command does unless --no-cache)."""
     from matc.project.config import Overrides
     overrides = Overrides(config=config, isolated=isolated, select=tuple(select) if select is not None else None,

@@ -242,7 +242,7 @@ def lint_inputs(paths: Sequence, *, kind: Optional[str] = None, scene=None, over
     as for compile_paths, when given), less what inline suppressions
     (matc.project.suppress) and each file's configuration (matc.project.config, with the
     command line's ``overrides``) hide.  ``cache``: keep and reuse findings
-    in .matc_cache (matc.project.cache).  Many files are linted on every core;
+    in the user's cache directory (matc.project.cache).  Many files are linted on every core;
     the result is the same, in the same order.  A broken configuration
     raises MatcError (E902)."""
     from matc.project.config import Configs, Overrides, apply_settings

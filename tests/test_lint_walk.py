@@ -30,6 +30,7 @@ def write(p: Path, text: str = CLEAN) -> Path:
 def cli(*args, cwd, env_extra=None, merge=False):
     env = {k: v for k, v in os.environ.items() if k not in ("MATC_DEBUG", "NO_COLOR", "FORCE_COLOR",
                                                               "MATC_NO_CACHE", "MATC_CACHE_DIR")}
+    env["MATC_CACHE_DIR"] = str(Path(cwd) / ".matc_cache")     # the run's own, to look into
     env.update(env_extra or {})
     return subprocess.run([sys.executable, "-m", "matc", *map(str, args)], stdout=subprocess.PIPE,
                           stderr=subprocess.STDOUT if merge else subprocess.PIPE, text=True, cwd=cwd, env=env,
@@ -245,7 +246,8 @@ def test_a_warm_run_imports_neither_the_parser_nor_the_passes(tmp_path):
     write(tmp_path / "a.mat", WARNED)
     cli("lint", "a.mat", cwd=tmp_path)
     r = subprocess.run([sys.executable, "-X", "importtime", "-m", "matc", "lint", "a.mat"], capture_output=True,
-                       text=True, cwd=tmp_path, timeout=120)
+                       text=True, cwd=tmp_path, timeout=120,
+                       env={**os.environ, "MATC_CACHE_DIR": str(tmp_path / ".matc_cache")})
     imported = {line.rsplit("|", 1)[-1].strip() for line in r.stderr.splitlines() if line.startswith("import time:")}
     assert "matc.cli" in imported and "[W402]" in r.stdout          # the check sees real imports
     assert not {"lark", "matc.frontend.parser", "matc.passes", "hashlib"} & imported
@@ -255,6 +257,7 @@ def test_concurrent_runs_share_the_cache(tmp_path):
     for i in range(6):
         write(tmp_path / "p" / f"m{i}.mat", WARNED)
     env = {k: v for k, v in os.environ.items() if k not in ("MATC_DEBUG", "MATC_NO_CACHE", "MATC_CACHE_DIR")}
+    env["MATC_CACHE_DIR"] = str(tmp_path / ".matc_cache")
     runs = [subprocess.Popen([sys.executable, "-m", "matc", "lint", "--isolated", "p"], cwd=tmp_path, env=env,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(3)]
     outs = [p.communicate(timeout=120) for p in runs]

@@ -21,8 +21,8 @@ def test_a_long_ring_does_not_recurse_and_is_named_by_its_ends():
     limit = sys.getrecursionlimit()
     (d,) = detect_cycles(Material("ring", frags))
     assert sys.getrecursionlimit() == limit
-    assert d.message.startswith("cycle: clamp %0 -> clamp %1 -> ")
-    assert d.message.endswith(f"clamp %{n - 1} -> clamp %0")
+    assert d.message.startswith("cycle: clamp with id 0 -> clamp with id 1 -> ")
+    assert d.message.endswith(f"clamp with id {n - 1} -> clamp with id 0")
     assert "more) ..." in d.message
     assert len(d.notes) == 65 and d.notes[-1].message == f"... and {n - 64} more fragments"
 

@@ -166,6 +166,8 @@ def _unblock_fifo_later(path: Path, after: float):
 @pytest.mark.parametrize("command", list(READING))
 def test_reading_a_hostile_input_keeps_every_promise(command, hostile, tmp_path):
     make, refuse = HOSTILE_INPUTS[hostile]
+    if hostile == "directory" and command.startswith("lint"):
+        refuse = False          # lint walks a directory (an empty one: a warning, exit 0), as ruff does
     path = make(tmp_path)
     if path is None:
         pytest.skip(f"cannot make a {hostile} here")

@@ -150,7 +150,7 @@ def test_stdin_is_a_valid_uri_under_its_own_base(project):
 
 
 def test_read_failures_are_tool_execution_notifications(project):
-    r, doc = _sarif(project, "missing.mat", "sub dir", "my file#1.mat")
+    r, doc = _sarif(project, "missing.mat", "sub dir/gone.mat", "my file#1.mat")   # a directory would be walked
     assert r.returncode == 2
     run = doc["runs"][0]
     assert {res["ruleId"] for res in run["results"]} <= set(CODES) - {"E112"}

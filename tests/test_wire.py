@@ -170,7 +170,7 @@ def test_string_of_16_bytes_is_refused():
     with pytest.raises(EncodeError) as e:
         one(Animation("abcdefghijklmnop"))
     (d,) = e.value.diagnostics
-    assert d.code == "E202" and "16 bytes" in d.message and "animation %0: field 'label'" in d.message
+    assert d.code == "E202" and "16 bytes" in d.message and "animation with id 0: field 'label'" in d.message
 
 
 def test_nul_and_unencodable_strings_are_refused():

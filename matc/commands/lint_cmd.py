@@ -64,7 +64,7 @@ def _statistics(diags) -> str:
                    "the closest one to each.")
 @click.option("--isolated", is_flag=True, help="Read no configuration file.")
 @click.option("--statistics", is_flag=True, help="Print how many findings of each code, instead of each finding.")
-@click.option("--no-cache", is_flag=True, help="Neither read nor write the lint cache (.matc_cache).")
+@click.option("--no-cache", is_flag=True, help="Neither read nor write the lint cache (in the user's cache directory).")
 @click.option("-o", "--output", "out", type=click.Path(dir_okay=False, allow_dash=True),
               help="Write the report here (atomically) instead of standard output.")
 @click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True,

@@ -96,16 +96,18 @@ def needed_fragments(material: Material, root: int, reads) -> list[int]:
     no wire could carry, for one), so only what makes a graph impossible to
     evaluate is refused, with the checker's own diagnostics: a link to
     nothing or to an output (validate.representable) and a cycle."""
-    from matc.diagnostics import MatcError
+    from matc.diagnostics import MatcError, diag
     from matc.ir.fragments import Output
     from matc.ir.graph import CycleError, dependencies_first
     frags = material.fragments
 
     def inputs(fid):
-        got = reads(frags[fid], fid)
-        if any(r not in frags or isinstance(frags[r], Output) for r in got):
-            raise MatcError([d for d in representable(material) if d.code in ("E206", "E211")])
-        return got
+        frag = frags.get(fid)
+        if frag is None or isinstance(frag, Output):      # a link to nothing, or to an output
+            raise MatcError([d for d in representable(material) if d.code in ("E206", "E211")]
+                            or [diag("E206" if frag is None else "E211", f"a link to fragment {fid}, "
+                                     + ("which does not exist" if frag is None else "an output"))])
+        return reads(frag, fid)
 
     try:
         return dependencies_first([root], inputs)

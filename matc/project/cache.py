@@ -1,4 +1,6 @@
-"""The lint cache: an input's diagnostics, kept by content, in ``.matc_cache``.
+"""The lint cache: an input's diagnostics, kept by content, in the user's
+cache directory (never in the project: an unattended lint touches nothing
+there but what it was asked to write).
 
 An entry is keyed by a hash of everything the diagnostics depend on: the
 input's bytes, its name (spans carry it), the current directory and the
@@ -23,6 +25,7 @@ from __future__ import annotations
 import functools
 import json
 import os
+import sys
 import re
 import stat
 from pathlib import Path
@@ -38,7 +41,6 @@ try:        # blake2b without hashlib: importing hashlib loads OpenSSL, a fifth 
 except ImportError:
     from hashlib import blake2b
 
-CACHE_DIR_NAME = ".matc_cache"
 _FORMAT = "lint-3"
 # The grammar's import_decl ("import" STRING), comments allowed between; an
 # over-match (a word "import" in a string) only adds a place to check.
@@ -46,10 +48,22 @@ _IMPORT_WORD = re.compile(rb"\bimport\b")
 _IMPORT = re.compile(rb'\bimport\b(?:\s|#[^\n]*)*"((?:[^"\\\n]|\\["\\])*)"')
 
 
-def cache_dir(root: str) -> Path:
-    """$MATC_CACHE_DIR, else ``.matc_cache`` in ``root`` (the config file's
-    directory, or the current one)."""
-    return Path(os.environ.get("MATC_CACHE_DIR") or os.path.join(root, CACHE_DIR_NAME))
+def cache_dir(root: Optional[str] = None) -> Optional[Path]:
+    """$MATC_CACHE_DIR, else matc's folder in the user's cache directory
+    (%LOCALAPPDATA%\\matc\\Cache on Windows, ~/Library/Caches/matc on macOS,
+    $XDG_CACHE_HOME/matc or ~/.cache/matc elsewhere); None when there is no
+    home to put it in.  The key holds the file's name and the current
+    directory, so projects share it safely; ``root`` is not used."""
+    if os.environ.get("MATC_CACHE_DIR"):
+        return Path(os.environ["MATC_CACHE_DIR"])
+    try:
+        if sys.platform == "win32":
+            return Path(os.environ.get("LOCALAPPDATA") or Path.home() / "AppData" / "Local") / "matc" / "Cache"
+        if sys.platform == "darwin":
+            return Path.home() / "Library" / "Caches" / "matc"
+        return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "matc"
+    except (RuntimeError, KeyError):        # no home directory
+        return None
 
 
 def enabled() -> bool:
@@ -171,6 +185,8 @@ def _decode(v: dict) -> Diagnostic:
 def load(directory: Path, key: str) -> Optional[list[Diagnostic]]:
     """The entry's diagnostics, None when there is none, it cannot be read or
     an import it depends on has changed."""
+    if directory is None:
+        return None
     try:
         with open(directory / _FORMAT / f"{key}.json", encoding="utf-8", errors="surrogateescape") as f:
             entry = json.load(f)
@@ -184,6 +200,8 @@ def load(directory: Path, key: str) -> Optional[list[Diagnostic]]:
 
 def store(directory: Path, key: str, name: str, data: bytes, import_path, diags: list[Diagnostic]) -> None:
     """Keep ``diags`` of the file ``name`` holding ``data``, with what it imports."""
+    if directory is None:
+        return
     deps: Optional[list] = [[], []]
     if _IMPORT_WORD.search(data):
         from matc.frontend.loader import stdlib_dirs   # a miss: the loader is imported already

@@ -28,7 +28,7 @@ from matc.ir.fragments import Span
 CONFIG_NAMES = ("matc.toml", "pyproject.toml")
 FAIL_ON = {"error": Severity.ERROR, "warning": Severity.WARNING, "note": Severity.NOTE, "never": None}
 #: Directories a walk never enters unless ``exclude`` says otherwise (hidden ones are skipped anyway).
-DEFAULT_EXCLUDE = (".git", ".hg", ".svn", ".matc_cache", ".venv", "venv", "node_modules", "__pycache__",
+DEFAULT_EXCLUDE = (".git", ".hg", ".svn", ".venv", "venv", "node_modules", "__pycache__",
                    "build", "dist", "site-packages")
 _KEYS = ("select", "ignore", "per-file-ignores", "fail-on", "exclude", "extend-exclude", "import-path")
 #: Tables of the same file that other commands read (matc-build(1)'s manifest).
