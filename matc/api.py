@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Optional, Sequence
 
 from matc.compiler import compile_paths, emit, lint_inputs
 from matc.diagnostics import MatcError, Outcome, exit_status
-from matc.display import display_path
+from matc.display import display, display_path
 from matc.system.inputs import Source, read_text, source_name
 from matc.ir.fragments import Program
 
@@ -92,7 +92,8 @@ def compile(sources, *, target: str = "bytes", optimise: bool = True, emit_ir: b
                         materials=materials, scene=scene, warnings_as_errors=warnings_as_errors)
     got = Compiled(program=res.program, diagnostics=list(res.diagnostics))
     if emit_ir:
-        got.output = "".join(f";; {m} after {p}\n{t}\n" for m, p, t in res.ir_dumps).encode("utf-8")
+        # The material's name comes from the input (a JSON file may put anything in it).
+        got.output = "".join(f";; {display(m)} after {p}\n{t}\n" for m, p, t in res.ir_dumps).encode("utf-8")
         got.stage = "check" if res.program is None else None
         return got
     if res.program is None:

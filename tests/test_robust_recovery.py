@@ -79,3 +79,28 @@ def test_bench_escapes_a_material_name_from_json(tmp_path):
     assert r.status == 0, r.text
     assert b"\x1b" not in r.out and "\u202e".encode() not in r.out
     assert b"\\x1b]0;pwned\\x07" in r.out
+
+
+def test_emit_ir_escapes_a_material_name_from_json(tmp_path):
+    """fuzz seed 400, json #15171: `--emit ir` printed a JSON material's name raw."""
+    import json
+    from matc import api
+    red = api.compile(api.Source("material m { output color(front: rgb(1, 0, 0)) }\n", "m.mat"), target="json")
+    doc = json.loads(red.output)
+    doc["materials"][0]["name"] = "\x1b]0;pwned\x07"
+    (tmp_path / "m.json").write_text(json.dumps(doc))
+    r = rs.run_forked(["compile", "m.json", "--target", "json", "--emit", "ir"], cwd=tmp_path, timeout=120)
+    assert r.status == 0, r.text
+    assert b"\x1b" not in r.out and b"material \\x1b]0;pwned\\x07" in r.out
+
+
+def test_a_scene_bitmap_path_with_a_nul_is_e703(tmp_path):
+    """fuzz seed 400, scene #1388: a bitmap path holding NUL reached os.stat."""
+    import json
+    (tmp_path / "m.mat").write_text('material m {\n    output color(front: texture(7, geometry("map_u", "map_v", "")))\n}\n')
+    (tmp_path / "scene.json").write_text(json.dumps({"version": 1, "bitmaps": {"7": "a\u0000b\u001b[2J.png"}}))
+    r = rs.run_forked(["preview", "m.mat", "-o", "p.png", "--size", "4", "--scene", "scene.json"], cwd=tmp_path,
+                      timeout=120)
+    assert r.status in (1, 2) and "E703" in r.text and "NUL" in r.text, r.text
+    assert "internal error" not in r.text and "\x1b" not in r.text
+    assert not (tmp_path / "p.png").exists()

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import json
 
-from matc.display import json_safe
+from matc.display import display, json_safe
 from matc.ir.fragments import (BOOL, ENUM, IDENTITY16, MATRIX16, NAME, NO_NODE, NODE, RAMP_POINTS, REAL, REF,
                  Blender, Clamp, Color, Fragment, Material, Output, Program, RampPoint, wire_fields)
 
@@ -124,7 +124,7 @@ def _comment(frag) -> str:
     span = getattr(frag, "span", None)
     if span is not None:
         parts.append(f"@ {span}")
-    return " ".join(parts)
+    return display(" ".join(parts), limit=None)     # names and paths come from the input
 
 
 def format_material(material: Material) -> str:
@@ -132,7 +132,7 @@ def format_material(material: Material) -> str:
     head = f"material {material.name}"
     if material.span is not None:
         head += f" @ {material.span}"
-    lines = [head]
+    lines = [display(head, limit=None)]
     for fid, frag in material.fragments.items():
         text = f"  %{fid} = {format_fragment(frag)}"
         comment = _comment(frag)
@@ -142,7 +142,7 @@ def format_material(material: Material) -> str:
         lines.append(text)
     for b in material.bindings:
         where = f" @ {b.span}" if b.span is not None else ""
-        lines.append(f"  let {b.name} = %{b.fragment}   # uses: {b.uses}{where}")
+        lines.append(display(f"  let {b.name} = %{b.fragment}   # uses: {b.uses}{where}", limit=None))
     return "\n".join(lines) + "\n"
 
 

@@ -500,8 +500,9 @@ def _pick(fid: int, alt: Alternative, scene: Scene, unreadable: set) -> tuple[Op
     return first, c
 
 
-def _label(fid, frag) -> str:
-    return f"'{frag.name}' (fragment {fid})" if frag.name else f"fragment {fid}"
+def _label(fid, frag, ids_written: bool = True) -> str:
+    from matc.ir.printer import describe
+    return describe(fid, frag, ids_written)
 
 
 def _resolve(alias: dict) -> dict:
@@ -561,7 +562,7 @@ def apply_scene(material: Material, scene: Optional[Scene]) -> tuple[Material, l
         if isinstance(f, Alternative):
             target, took = _pick(fid, f, scene, unreadable)
             alias[fid] = target
-            diags.append(diag("N704", f"material '{material.name}': alternative {_label(fid, f)} takes path "
+            diags.append(diag("N704", f"material '{material.name}': {_label(fid, f, material.ids_written)} takes path "
                                       f"{took.upper()}{where}; path {'B' if took == 'a' else 'A'} dropped",
                               f.span))
 

@@ -116,12 +116,15 @@ _IMAGES: dict = {}
 
 def load_image(path: str) -> Image:
     """Read an image with OpenImageIO (any format it reads); cached by path and mtime."""
+    from matc.display import display_path
+    shown = display_path(path)      # a scene file may name anything, control characters included
     try:
         st = os.stat(path)
-    except OSError as e:
-        raise MatcError([diag("E703", f"cannot read image {path}: {e.strerror or e}")])
+    except (OSError, ValueError) as e:       # ValueError: a NUL in the name
+        reason = "its name holds a NUL character" if isinstance(e, ValueError) else (e.strerror or str(e))
+        raise MatcError([diag("E703", f"cannot read image {shown}: {reason}")])
     if not stat.S_ISREG(st.st_mode):      # a FIFO or a device would block or never end
-        raise MatcError([diag("E703", f"cannot read image {path}: it is not a regular file")])
+        raise MatcError([diag("E703", f"cannot read image {shown}: it is not a regular file")])
     key = (os.path.abspath(path), st.st_mtime_ns, st.st_size)
     got = _IMAGES.get(key)
     if got is not None:
@@ -130,7 +133,7 @@ def load_image(path: str) -> Image:
     inp = oiio.ImageInput.open(path)
     if inp is None:
         msg = oiio.geterror() or "not an image OpenImageIO can read"
-        raise MatcError([diag("E703", f"cannot read image {path}: {msg.strip()}")])
+        raise MatcError([diag("E703", f"cannot read image {shown}: {display(msg.strip())}")])
     try:
         spec = inp.spec()
         px = inp.read_image(0, 0, 0, spec.nchannels, "float")
