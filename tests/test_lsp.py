@@ -229,6 +229,25 @@ async def test_rename_binding_and_function(client, workdir):
         [(0, 5), (0, 10), (2, 26)]
 
 
+async def test_rename_a_function_across_the_files_that_use_it(client, tmp_path):
+    """A function is renamed where it is defined (another file, read from disk)
+    and in every open file that imports and uses it; a stdlib function is not
+    the project's to rename."""
+    (tmp_path / "glow.mat").write_text("fn glow(x) = x * 2\n")
+    a_text = 'import "glow.mat"\nmaterial a {\n    output color(front: glow(view()) + glow(rgb(1, 0, 0)))\n}\n'
+    b_text = 'import "glow.mat"\nimport "common.mat"\nmaterial b {\n    output color(front: glow(turbulence(view())))\n}\n'
+    for name, text in (("a.mat", a_text), ("b.mat", b_text)):
+        (tmp_path / name).write_text(text)
+        await open_doc(client, tmp_path / name, text)
+    a, b = uri(tmp_path / "a.mat"), uri(tmp_path / "b.mat")
+    got = await client.text_document_rename_async(T.RenameParams(new_name="shine", **at(2, 24, a)))
+    spots = {u: sorted((e.range.start.line, e.range.start.character) for e in es) for u, es in got.changes.items()}
+    assert spots == {a: [(2, 24), (2, 39)], b: [(3, 24)], uri(tmp_path / "glow.mat"): [(0, 3)]}
+    assert all(e.new_text == "shine" for es in got.changes.values() for e in es)
+    turbulence = b_text.split("\n")[3].index("turbulence")
+    assert await client.text_document_rename_async(T.RenameParams(new_name="t", **at(3, turbulence, b))) is None
+
+
 async def test_completion(client, workdir):
     path = workdir / "complete.mat"
     text = 'material c {\n    n = noise(\n    g = geometry("ma\n    l = light(type: \n    x = \n}\n'

@@ -7,9 +7,11 @@ protocol's positions (0-based, UTF-16) at the edge, with Lines.
 """
 from __future__ import annotations
 
+import itertools
+import os
 import re
 from pathlib import Path
-from typing import Optional
+from typing import Callable, Iterable, Optional
 
 from lsprotocol import types as T
 from pygls.uris import from_fs_path
@@ -19,7 +21,7 @@ from matc.frontend.builtins import (BUILTINS, CANONICAL_WORDS, CONSTANT_NAMES, E
                                     Builtin, Param)
 from matc.frontend.loader import stdlib_dirs
 from matc.ir.fragments import OUTPUT_LABELS, Geometry, Span, Texture
-from matc.lsp.index import BINDING, FUNCTION, IMPORTED, MATERIAL, PARAMETER, Index, Symbol
+from matc.lsp.index import BINDING, FUNCTION, IMPORTED, MATERIAL, PARAMETER, Index, Symbol, build_index
 from matc.passes.lint import BITMAP_LAYERS, GEOMETRY_LAYERS
 
 KEYWORDS = ("material", "fn", "import", "output")
@@ -285,24 +287,82 @@ def references(index: Index, lines: Lines, line: int, col: int, declaration: boo
     return out
 
 
+def _same_file(a: str, b: str) -> bool:
+    return os.path.realpath(a) == os.path.realpath(b)
+
+
+def _in_stdlib(path: str) -> bool:
+    from matc.frontend.loader import bundled_stdlib
+    std = bundled_stdlib()
+    if std is None:
+        return False
+    real, root = os.path.realpath(path), os.path.realpath(std)
+    return os.path.commonpath([real, root]) == root
+
+
+def from_disk(paths) -> Iterable[tuple[str, str]]:
+    """(path, text) of each readable .mat file of ``paths``."""
+    from matc.system.inputs import ReadError, read_file
+    for path in paths:
+        try:
+            yield path, read_file(path, 16 << 20).decode("utf-8")
+        except (ReadError, OSError, ValueError):
+            continue
+
+
+def project_files(roots, limit: int = 5000) -> Iterable[str]:
+    """The .mat files under the workspace ``roots`` (hidden folders skipped,
+    symlinked folders not followed), at most ``limit``."""
+    n = 0
+    for root in roots:
+        for d, dirs, files in os.walk(root):
+            dirs[:] = sorted(x for x in dirs if not x.startswith(".") and x not in ("node_modules", "__pycache__"))
+            for name in sorted(files):
+                if name.endswith(".mat") and not name.startswith("."):
+                    n += 1
+                    if n > limit:
+                        return
+                    yield os.path.join(d, name)
+
+
 def rename_target(index: Index, line: int, col: int) -> Optional[Symbol]:
-    """The symbol a rename at the cursor renames: a binding, parameter or
-    function of this file (an imported function is another file's to rename)."""
+    """The symbol a rename at the cursor renames: a binding or parameter of
+    this file, or a function of this file or of a project file it imports
+    (the stdlib is not the project's to rename)."""
     occ = index.at(line, col)
     sym = occ.symbol if occ else None
-    if sym is None or sym.kind not in (BINDING, PARAMETER, FUNCTION) or sym.span.file != index.path:
+    if sym is None or sym.kind not in (BINDING, PARAMETER, FUNCTION):
+        return None
+    if sym.span.file != index.path and (sym.kind != FUNCTION or _in_stdlib(sym.span.file)):
         return None
     return sym
 
 
-def rename(index: Index, lines: Lines, uri: str, line: int, col: int, new: str) -> Optional[T.WorkspaceEdit]:
+def rename(index: Index, lines: Lines, uri: str, line: int, col: int, new: str,
+           workspace: Callable[[], Iterable[tuple[str, str]]] = lambda: ()) -> Optional[T.WorkspaceEdit]:
+    """The edits of a rename.  A function is renamed in every file that
+    defines or uses it: this one, and the (path, text) pairs ``workspace()``
+    gives (the open documents, then the project's other .mat files)."""
     sym = rename_target(index, line, col)
     if sym is None:
         return None
     if not _NAME.match(new) or new in KEYWORDS or new in BUILTINS:
         raise ValueError(f"'{new}' cannot name a {sym.kind}")
-    edits = [T.TextEdit(lines.range(o.span), new) for o in index.references(sym)]
-    return T.WorkspaceEdit(changes={uri: edits})
+    changes = {uri: [T.TextEdit(lines.range(o.span), new) for o in index.references(sym)]}
+    if sym.kind != FUNCTION:
+        return T.WorkspaceEdit(changes=changes)
+    seen = {os.path.realpath(index.path)}
+    for path, text in itertools.chain(workspace(), from_disk([sym.span.file])):
+        if os.path.realpath(path) in seen:
+            continue
+        seen.add(os.path.realpath(path))
+        other = build_index(text, path)
+        spans = [o.span for o in other.occurrences if o.symbol is not None and o.symbol.kind == FUNCTION
+                 and o.symbol.name == sym.name and _same_file(o.symbol.span.file, sym.span.file)]
+        if spans:
+            there = Lines(text)
+            changes[uri_of(path)] = [T.TextEdit(there.range(s), new) for s in spans]
+    return T.WorkspaceEdit(changes=changes)
 
 
 # --------------------------------------------------------------------------- symbols, folding

@@ -282,13 +282,29 @@ async def prepare_rename(ls: MatcServer, params: T.PrepareRenameParams):
     return await ls.on_worker(work)
 
 
+def _workspace_texts(ls: MatcServer):
+    """(path, text) of the open .mat documents (as edited), then of the other
+    .mat files under the workspace folders, read from disk."""
+    open_paths = []
+    for uri in list(ls.open_uris()):
+        path = doc_path(uri)
+        if path and path.endswith(".mat"):
+            open_paths.append(path)
+            yield path, ls.workspace.get_text_document(uri).source
+    roots = [doc_path(f.uri) for f in ls.workspace.folders.values()] or \
+        ([ls.workspace.root_path] if ls.workspace.root_path else [])
+    opened = {os.path.realpath(p) for p in open_paths}
+    yield from F.from_disk(p for p in F.project_files([r for r in roots if r])
+                            if os.path.realpath(p) not in opened)
+
+
 @server.feature(T.TEXT_DOCUMENT_RENAME)
 @guarded("rename")
 async def rename(ls: MatcServer, params: T.RenameParams):
     def work():
         st = _source_state(ls, params.text_document.uri)
         return st and F.rename(st.index, st.lines, params.text_document.uri, *_at(st, params.position),
-                               params.new_name)
+                               params.new_name, lambda: _workspace_texts(ls))
     return await ls.on_worker(work)
 
 
