@@ -206,3 +206,18 @@ def test_lint_reads_a_matc_toml_that_holds_a_build_manifest(tmp_path):
     r = matc("lint", "materials", cwd=lib)
     assert r.returncode == 0, r.stderr
     assert build(str(lib / "matc.toml"), dry_run=True).planned
+
+
+def test_the_recorded_command_writes_the_same_bytes(tmp_path):
+    """What the record says made an output, run by hand, makes it again."""
+    import shlex
+    lib = _library(tmp_path, MANIFEST.replace('formats = ["exr", "png"]', 'formats = ["exr"]\nsamples = 4\nformat = "float"'))
+    assert build(str(lib / "matc.toml"), jobs=1).exit_status() == 0
+    rec = json.loads((lib / "out" / ".matc-build.json").read_text())
+    entry = rec["outputs"]["out/uses/uses_color_8x4.exr"]
+    argv = shlex.split(entry["command"])
+    assert argv[:2] == ["matc", "bake"] and "--pixel-type" in argv and "--label" in argv
+    argv[argv.index("-o") + 1] = "again.exr"
+    r = matc(*argv[1:], cwd=lib)
+    assert r.returncode == 0, r.stderr
+    assert (lib / "again.exr").read_bytes() == (lib / "out/uses/uses_color_8x4.exr").read_bytes()

@@ -48,14 +48,15 @@ def settings_key(target: Target) -> str:
 def bake_command(target: Target) -> str:
     """The ``matc bake`` command that writes the same file (for people)."""
     o = dict(target.options)
-    parts = ["matc", "bake", target.source, "-o", target.out, "--output", target.map,
+    parts = ["matc", "bake", target.source, "-o", target.out, "--label", target.map,
              "--size", f"{target.width}x{target.height}"]
     if target.material:
         parts += ["--material", target.material]
+    flags = {"format": "--pixel-type"}      # the manifest's key -> matc bake's option
     for name in ("samples", "precision", "format", "engine", "side", "scene", "environment", "time",
                  "alternative"):
         if o.get(name) is not None:
-            parts += [f"--{name}", str(o[name])]
+            parts += [flags.get(name, f"--{name}"), str(o[name])]
     for name, flag in (("layers", "--layer"), ("bitmaps", "--bitmap"), ("lights", "--light")):
         for v in o.get(name, ()):
             parts += [flag, v]
