@@ -579,6 +579,8 @@ OPTIONS = {
               "--precision": ("float32", "float64"), "--repeat": ("1", "0", "101"),
               "--memory": ("off", "inline", "separate"), "--quick": None, "--format": ("table", "json")},
 }
+#: Long names of the options above that the generator writes short.
+LONG_NAMES = {"--output": "-o"}
 #: Commands whose defaults would bake for long: always given a tiny size.
 TINY = {"bake": ["--size", "2"], "preview": ["--size", "4", "--samples", "1"],
         "bench": ["--sizes", "2", "--samples", "1", "--memory", "off", "--precision", "float32"]}
@@ -630,8 +632,9 @@ def gen_cli_case(rng: random.Random, index: int) -> Case:
             argv[1:] = rest
         # an output option takes whatever follows it as its file ("-o --fail-on"),
         # after a shuffle or an appended option alike
-        outputs += [p for i, a in enumerate(argv[1:-1], 1) if OPTIONS[cmd].get(a) == "out"
-                    for p in _may_write(argv[i + 1], a)]
+        # (--output is -o's long name in every command that writes a file)
+        outputs += [p for i, a in enumerate(argv[1:-1], 1) if OPTIONS[cmd].get(LONG_NAMES.get(a, a)) == "out"
+                    for p in _may_write(argv[i + 1], LONG_NAMES.get(a, a))]
         if cmd in ("bake", "preview") and "-o" not in argv:
             argv += ["-o", "o.png"]
             outputs.append("o.png")
