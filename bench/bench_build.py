@@ -28,11 +28,11 @@ sys.path.insert(0, str(ROOT))
 MATERIAL = """import "shared.mat"
 material m{i} {{
     h = turbulence(geometry("map_u") * {k} + geometry("map_v") * {j})
-    output color(front: tint(h))
+    output color(front: warm(h))
     output displacement(front: h)
 }}
 """
-SHARED = 'import "common.mat"\nfn tint(x) = x * rgb(0.9, 0.6, 0.3)\n'
+SHARED = 'import "common.mat"\nfn warm(x) = x * rgb(0.9, 0.6, 0.3)\n'
 
 
 def library(where: Path, n: int, size: str) -> Path:
@@ -137,7 +137,7 @@ def main() -> None:
         touched, _ = run(["build", "-q"], tmp / "all")
         print(f"  after editing shared.mat: {len(plan.stdout.splitlines())} of {targets} remade in {touched:.2f} s")
         (tmp / "all" / "materials" / "m0.mat").write_text(
-            MATERIAL.format(i=0, k=2, j=1).replace('import "shared.mat"', 'import "common.mat"\nfn tint(x) = x'))
+            MATERIAL.format(i=0, k=2, j=1).replace('import "shared.mat"', 'import "common.mat"\nfn warm(x) = x'))
         plan = subprocess.run([sys.executable, "-m", "matc", "build", "--dry-run"], cwd=tmp / "all",
                               capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
         print(f"  after editing m0.mat: {len(plan.stdout.splitlines())} of {targets} would be remade")

@@ -51,8 +51,11 @@ def command(manifest, dry_run, force, jobs, scheduler, quiet, color):
         if bar is not None:
             bar.end()
     show(res.diagnostics, color)
-    for m in res.failed:
-        sys.stderr.write(m.report)
+    shown = set()
+    for m in res.failed:            # maps of one broken source fail alike: say it once
+        if m.report not in shown:
+            shown.add(m.report)
+            sys.stderr.write(m.report)
     if not dry_run and not res.diagnostics:
         made = len(res.made) - len(res.failed)
         summary = f"matc build: {made} made, {len(res.fresh)} up to date"
