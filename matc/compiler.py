@@ -101,10 +101,16 @@ def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None,
             if emit_ir:
                 dumps.append((m.name, "input", format_material(m)))
 
+            shown = [m]             # the graph last printed
+
             def on_pass(name, mat, _m=m):
-                # Checks leave the graph as it was: print it after transforms only.
+                # Checks leave the graph as it was: print it after transforms only,
+                # and a transform that changed nothing in one line (the dump
+                # stays proportional to what the passes did).
                 if emit_ir and name not in checks:
-                    dumps.append((_m.name, name, format_material(mat)))
+                    same = mat is shown[0] or mat.fragments is shown[0].fragments
+                    dumps.append((_m.name, name, "(unchanged)\n" if same else format_material(mat)))
+                    shown[0] = mat
 
             m2, pd = run_pipeline(m, optimise=optimise, on_pass=on_pass)
             diags += pd + lint_material(m)      # warnings, as lint reports them

@@ -104,3 +104,14 @@ def test_a_scene_bitmap_path_with_a_nul_is_e703(tmp_path):
     assert r.status in (1, 2) and "E703" in r.text and "NUL" in r.text, r.text
     assert "internal error" not in r.text and "\x1b" not in r.text
     assert not (tmp_path / "p.png").exists()
+
+
+def test_emit_ir_prints_a_pass_that_changed_nothing_in_one_line(tmp_path):
+    """fuzz seed 500, mat #5978: 1,650 minus signs printed the whole graph five
+    times (580 KB for 1.7 KB); a pass that leaves the graph as it was says so."""
+    text = "material m {\n  output color(front: rgb(1, 1, 1) * " + "-" * 1650 + "1)\n}\n"
+    (tmp_path / "in.mat").write_text(text)
+    r = rs.run_forked(["compile", "in.mat", "--target", "bytes", "--emit", "ir"], cwd=tmp_path, timeout=120)
+    assert r.status == 0, r.text
+    assert b";; m after prune\n(unchanged)\n" in r.out
+    assert not rs.problems(r, len(text))
