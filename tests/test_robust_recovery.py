@@ -115,3 +115,19 @@ def test_emit_ir_prints_a_pass_that_changed_nothing_in_one_line(tmp_path):
     assert r.status == 0, r.text
     assert b";; m after prune\n(unchanged)\n" in r.out
     assert not rs.problems(r, len(text))
+
+
+def test_a_signal_right_after_the_temporary_file_is_made_leaves_nothing(tmp_path, monkeypatch):
+    """CI under load: SIGINT landed after _make_temp created the file and before
+    it returned the name, so atomic_path did not know what to remove."""
+    from matc.system import atomic
+    real = atomic._make_temp
+
+    def made_then_interrupted(directory, prefix, suffix):
+        real(directory, prefix, suffix)
+        raise atomic.Interrupted(2)
+
+    monkeypatch.setattr(atomic, "_make_temp", made_then_interrupted)
+    with pytest.raises(atomic.Interrupted):
+        atomic.write_atomic(str(tmp_path / "out.json"), b"{}")
+    assert list(tmp_path.iterdir()) == []

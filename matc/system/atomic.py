@@ -211,6 +211,17 @@ def _make_temp(directory: Path, prefix: str, suffix: str) -> str:
     raise FileExistsError(errno.EEXIST, "cannot find an unused temporary file name")
 
 
+def _remove_own(directory: Path, prefix: str) -> None:
+    """Remove this process's temporary files of ``prefix`` (a signal can land
+    after _make_temp created one and before its name was returned)."""
+    own = f"{prefix}{os.getpid()}-"
+    with contextlib.suppress(OSError):
+        for entry in os.scandir(directory):
+            if entry.name.startswith(own):
+                with contextlib.suppress(OSError):
+                    os.unlink(entry.path)
+
+
 def _alive(pid: int) -> bool:
     """Whether process ``pid`` still runs.  Where that cannot be told (not
     POSIX), yes: the age rule alone then cleans up."""
@@ -368,6 +379,8 @@ def atomic_path(path, suffix: str = "", *, in_place: bool = False):
             if tmp is not None:
                 with contextlib.suppress(OSError):
                     os.unlink(tmp)
+            else:       # interrupted between creating the file and learning its name
+                _remove_own(directory, prefix)
             if isinstance(e, OSError) and not isinstance(e, BrokenPipeError):
                 raise write_error(path, _reason(e)) from e
             raise
