@@ -552,7 +552,8 @@ def test_deep_nesting_is_handled_or_refused_with_a_diagnostic(case, command, tmp
     size = (tmp_path / path).stat().st_size
     argv = [path if a == "P" else a for a in DEEP_COMMANDS[command]]
     before = rs.snapshot(tmp_path)
-    run = forked(tmp_path, argv)
+    # 80,000 levels take fmt 14 s on a quiet 2-core machine: the guard is for runs that never end
+    run = forked(tmp_path, argv, timeout=120)
     assert_kept(run, input_bytes=size, names=(path,))
     assert not rs.touched(before, rs.snapshot(tmp_path), ("o.png",))
 
