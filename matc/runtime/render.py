@@ -148,6 +148,8 @@ def vml_bitmaps(source, input_format: Optional[str]) -> dict:
             px, channels = bm.image(0)
         except (ValueError, IndexError, KeyError):   # an empty or ragged bitmap: reported by the reader
             continue
+        if px.size == 0:        # <dimensions>0 0 0</dimensions>: no texel to read; E700 says it is missing
+            continue
         out[node] = Image(f"{name}#n{node}", px, tuple(channels))
     return out
 
