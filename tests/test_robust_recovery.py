@@ -149,3 +149,18 @@ def test_a_vml_bitmap_of_no_texels_is_e700_not_an_internal_error(tmp_path):
                       timeout=120)
     assert r.status == 1 and "E700" in r.text and "internal error" not in r.text, r.text
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.vml"]
+
+
+def test_fmt_diff_of_a_huge_change_is_one_hunk_that_patch_applies(tmp_path):
+    """fuzz seed 600, mat #14738: 20,000 one-line functions took difflib 61 s."""
+    import shutil
+    import subprocess
+    text = "".join(f"fn f{i}() = {i}\n" for i in range(20_000))
+    (tmp_path / "in.mat").write_text(text)
+    r = rs.run_forked(["fmt", "--diff", "in.mat"], cwd=tmp_path, timeout=120)
+    assert r.status == 1, r.text
+    assert b"@@ -1,20000 +1,39999 @@" in r.out
+    if shutil.which("patch"):
+        (tmp_path / "d.diff").write_bytes(r.out)
+        subprocess.run(["patch", "-s", "in.mat", "d.diff"], cwd=tmp_path, check=True, timeout=60)
+        assert rs.run_forked(["fmt", "--check", "in.mat"], cwd=tmp_path, timeout=120).status == 0

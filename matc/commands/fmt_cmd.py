@@ -13,6 +13,24 @@ from matc.commands.common import show, write_file
 from matc.commands.options import color_option
 
 
+#: Past this many line pairs difflib's matching takes minutes (20,000 lines
+#: against 40,000: 61 s): the diff is then one hunk, the whole file.
+MAX_DIFF_PAIRS = 50_000_000
+
+
+def _diff(old: list, new: list, name: str):
+    """A unified diff of ``old`` -> ``new`` (lists of lines), in bounded time."""
+    if len(old) * len(new) <= MAX_DIFF_PAIRS:
+        return difflib.unified_diff(old, new, f"{name}", f"{name} (formatted)")
+    return [f"--- {name}\n", f"+++ {name} (formatted)\n", f"@@ -1,{len(old)} +1,{len(new)} @@\n",
+            *_marked("-", old), *_marked("+", new)]
+
+
+def _marked(sign: str, lines: list):
+    for line in lines:
+        yield sign + line if line.endswith("\n") else f"{sign}{line}\n\\ No newline at end of file\n"
+
+
 @click.command("fmt")
 @click.argument("files", nargs=-1, required=True, type=click.Path(allow_dash=True))
 @click.option("--check", is_flag=True, help="Change nothing; list the files that would change and exit 1 if any.")
@@ -45,8 +63,7 @@ def command(files, check, show_diff, color):
             continue
         changed.append(name)
         if show_diff:
-            sys.stdout.writelines(difflib.unified_diff(res.original.splitlines(True), new.splitlines(True),
-                                                       f"{name}", f"{name} (formatted)"))
+            sys.stdout.writelines(_diff(res.original.splitlines(True), new.splitlines(True), name))
         elif check:
             click.echo(f"would reformat {display_path(name)}")
         else:
