@@ -187,10 +187,11 @@ def test_cli_default_is_auto_and_gl_float64_is_a_usage_error(tmp_path):
     assert r.exit_code == 0, r.output
     assert read(out)[0].get_string_attribute("matc:engine") == "numpy"
     gl_or_skip()
-    r = run("bake", str(MARBLE), "-o", str(out), "--size", "8")
+    # one sample: what is chosen here is the engine (--samples auto is tested in test_samples_auto.py)
+    r = run("bake", str(MARBLE), "-o", str(out), "--size", "8", "--samples", "1")
     assert r.exit_code == 0 and r.output == ""
     assert read(out)[0].get_string_attribute("matc:engine") == "numpy"     # too small to pay for GL
-    r = run("bake", str(MARBLE), "-o", str(out), "--size", "256")
+    r = run("bake", str(MARBLE), "-o", str(out), "--size", "256", "--samples", "1")
     assert r.exit_code == 0 and r.output == ""
     assert read(out)[0].get_string_attribute("matc:engine").startswith("gl (compute form")
     r = run("bake", str(MARBLE), "-o", str(out), "--size", "8", "--engine", "gl", "--precision", "float64")
@@ -203,7 +204,8 @@ def test_looking_for_gl_prints_nothing_when_the_driver_fails(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT), "GALLIUM_DRIVER": "nosuch", "LD_LIBRARY_PATH": "/nonexistent",
            "__EGL_VENDOR_LIBRARY_FILENAMES": str(tmp_path / "none.json"), "MESA_LOADER_DRIVER_OVERRIDE": "nosuch"}
     out = tmp_path / "o.exr"
-    r = subprocess.run([sys.executable, "-m", "matc", "bake", str(MARBLE), "-o", str(out), "--size", "8"],
+    r = subprocess.run([sys.executable, "-m", "matc", "bake", str(MARBLE), "-o", str(out), "--size", "8",
+                        "--samples", "1"],
                        capture_output=True, text=True, env=env, timeout=120)
     assert r.returncode == 0 and r.stdout == "" and r.stderr == "", r.stderr
     assert read(out)[0].get_string_attribute("matc:engine") == "numpy"

@@ -44,7 +44,7 @@ def bake_request(target: Target, root: str):
     from matc.runtime.render import ContextOptions
     o = dict(target.options)
     settings = BakeSettings(output=target.map, side=o.get("side", "front"), width=target.width,
-                            height=target.height, samples=o.get("samples", 1),
+                            height=target.height, samples=o.get("samples", "auto"),
                             precision=o.get("precision", "float32"), format=o.get("format", "half"),
                             engine=o.get("engine", "auto"), shrink_constant=o.get("shrink_constant", False))
     env = o.get("environment")

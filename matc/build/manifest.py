@@ -31,7 +31,7 @@ from matc.limits import MAX_SAMPLES
 
 #: option -> (type, default); the bake options a target may set.
 OPTIONS = {
-    "samples": (int, 1),
+    "samples": (int, "auto"),            # or "auto", as for matc bake
     "precision": (str, "float32"),
     "format": (str, "half"),            # EXR pixel type
     "engine": (str, "auto"),
@@ -255,11 +255,15 @@ def _expand_one(spec: dict, i: int, root: str, default_out: str, bad) -> list[Ta
         if name not in spec:
             continue
         v = spec[name]
+        if name == "samples" and v == "auto":
+            options.append((name, v))
+            continue
         if kind is float and isinstance(v, int) and not isinstance(v, bool):
             v = float(v)
         if not isinstance(v, kind) or (kind is int and isinstance(v, bool)) or \
                 (kind is list and not all(isinstance(s, str) for s in v)):
-            bad(f"'{name}' must be {'a list of strings' if kind is list else kind.__name__}", name, i)
+            bad(f"'{name}' must be {'a list of strings' if kind is list else kind.__name__}"
+                + (" or \"auto\"" if name == "samples" else ""), name, i)
             continue
         if name in CHOICES and v not in CHOICES[name]:
             bad(f"'{name}' is '{display(str(v))}'; one of {', '.join(CHOICES[name])}", name, i)
@@ -280,7 +284,7 @@ def _expand_one(spec: dict, i: int, root: str, default_out: str, bad) -> list[Ta
     targets = []
     for src, mat, mp, (w, h), fmt in itertools.product(sources, materials, maps, sizes, formats):
         fields = {"stem": Path(src).stem, "material": mat if mat != "*" else "{material}", "map": mp,
-                  "size": f"{w}x{h}", "ext": fmt, "samples": str(dict(opts).get("samples", 1)),
+                  "size": f"{w}x{h}", "ext": fmt, "samples": str(dict(opts).get("samples", "auto")),
                   "precision": dict(opts).get("precision", "float32"), "format": dict(opts).get("format", "half")}
         path = out
         for k, v in fields.items():

@@ -10,7 +10,7 @@ from matc.runtime import engines as _engines
 from matc.diagnostics import Severity
 from matc.limits import MAX_SAMPLES
 from matc.commands.common import show
-from matc.commands.options import (FINITE, INPUT_KINDS, SIZE, LABEL_RENAMES, Renamed, RenamedOptions,
+from matc.commands.options import (FINITE, INPUT_KINDS, SAMPLES, SIZE, LABEL_RENAMES, Renamed, RenamedOptions,
                                    color_option, input_kind)
 
 
@@ -48,8 +48,10 @@ class _Progress:
               help="Output label to bake: color, displacement (a one-channel height), or another label.")
 @click.option("--side", type=click.Choice(["front", "back"]), default="front", show_default=True)
 @click.option("--size", type=SIZE, default="1024", show_default=True, help="W or WxH pixels.")
-@click.option("--samples", type=click.IntRange(1, MAX_SAMPLES), default=1, show_default=True,
-              help="Samples per pixel, a square (1, 4, 9, 16...): a stratified grid, box-filtered.")
+@click.option("--samples", type=SAMPLES, default="auto", show_default=True,
+              help=f"Samples per pixel: a square (1, 4, 9, 16... up to {MAX_SAMPLES}), a stratified grid, "
+                   "box-filtered; auto: the fewest whose error, measured against 256 on probe tiles, is below "
+                   "half a step of the output's encoding.")
 @click.option("--precision", type=click.Choice(["float32", "float64"]), default="float32", show_default=True,
               help="float32: fast path; float64: the reference path.")
 @click.option("--pixel-type", "fmt", type=click.Choice(["half", "float"]), default="half", show_default=True,
@@ -94,6 +96,8 @@ def command(file, out, material, label, side, size, samples, precision, fmt, eng
     finally:
         bar.end()
     show(res.diagnostics, color, Severity.WARNING if quiet else Severity.NOTE)
+    if res.sampling is not None and not quiet and res.result is not None:
+        click.echo(f"matc bake: {res.sampling.describe()}", err=True)
     baked = res.result
     if baked is not None and baked.constant is not None and not quiet:
         vals = ", ".join(f"{v:.9g}" for v in baked.constant)

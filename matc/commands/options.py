@@ -82,6 +82,26 @@ class Size(click.ParamType):
 SIZE = Size()
 
 
+class Samples(click.ParamType):
+    """``auto`` or a whole number of samples per pixel (the settings check it
+    is a square in range)."""
+    name = "N|auto"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, int) or value == "auto":
+            return value
+        try:
+            n = int(str(value))
+        except ValueError:
+            self.fail(f"'{display(str(value))}' is not auto or a number of samples (1, 4, 9, 16, ...)", param, ctx)
+        if n < 1:
+            self.fail(f"'{n}' is not a number of samples: at least 1", param, ctx)
+        return n
+
+
+SAMPLES = Samples()
+
+
 @dataclass(frozen=True)
 class Renamed:
     """An option that has a new name; the old one still works, with a warning.

@@ -80,6 +80,7 @@ class BakeSettings:
     format: str = "half"            # EXR pixel type; PNG is always 8-bit
     engine: str = "numpy"
     shrink_constant: bool = False
+    sampling: Optional[object] = None   # matc.runtime.sampling.SamplingChoice when samples were chosen by auto
 
     @property
     def dtype(self):
@@ -89,8 +90,15 @@ class BakeSettings:
     def channels(self) -> tuple[str, ...]:
         return ("Y",) if self.output == "displacement" else ("R", "G", "B")
 
+    @property
+    def role(self) -> str:
+        """"data" for maps stored linear everywhere (height), else "color"."""
+        return "data" if self.output == "displacement" else "color"
+
     def to_json(self) -> dict:
-        return dataclasses.asdict(self)
+        d = dataclasses.asdict(self)
+        del d["sampling"]               # its own attribute, matc:samples_auto
+        return d
 
 
 @dataclass(frozen=True)
@@ -406,6 +414,8 @@ def metadata(material: Material, settings: BakeSettings, context: BakeContext,
         "matc:source_sha256": source_sha256 or "",
         "matc:settings": json_safe(json.dumps({**settings.to_json(), "context": context.to_json()}, sort_keys=True)),
         "matc:engine": engine or settings.engine,
+        **({"matc:samples_auto": json.dumps(settings.sampling.to_json(), sort_keys=True)}
+           if settings.sampling is not None else {}),
     }
 
 

@@ -491,23 +491,33 @@ def image_size_problems(width: int, height: int, samples: int, max_side: int = M
 
 
 def plane_points(width: int, height: int, *, context: Optional[BakeContext] = None, samples: int = 1,
-                 rows: Optional[tuple[int, int]] = None, side: str = "front", dtype=np.float32) -> dict:
+                 rows: Optional[tuple[int, int]] = None, side: str = "front", dtype=np.float32,
+                 pixels: Optional[tuple] = None) -> dict:
     """The points of the bake plane for pixel rows ``rows`` = (first, end) of a
-    ``width`` x ``height`` bake, ``samples`` per pixel.  Points are ordered by
-    row, column, then sample, so ``evaluate(...).reshape(rows, width, samples,
-    3).mean(axis=2)`` is the box-filtered band.  On the back side the normal
+    ``width`` x ``height`` bake, ``samples`` per pixel, or for the pixels
+    ``pixels`` = (columns, rows), two integer arrays, alone.  Points are
+    ordered by row, column, then sample (or by pixel, then sample), so
+    ``evaluate(...).reshape(rows, width, samples, 3).mean(axis=2)`` is the
+    box-filtered band.  On the back side the normal
     and the viewer are flipped (the plane seen from behind); u and v are not
     mirrored: a bake is always in texture space."""
     context = context or BakeContext()
     dt = np.dtype(dtype)
-    y0, y1 = rows if rows is not None else (0, height)
     off = sample_offsets(samples)
     k = len(off)
-    xs = (np.arange(width, dtype=np.float64)[:, None] + off[None, :]) / width      # (W, k)
-    ys = (np.arange(y0, y1, dtype=np.float64)[:, None] + off[None, :]) / height    # (R, k)
-    nr = y1 - y0
-    u = np.broadcast_to(xs[None, :, None, :], (nr, width, k, k)).reshape(-1).astype(dt)
-    v = np.broadcast_to(1.0 - ys[:, None, :, None], (nr, width, k, k)).reshape(-1).astype(dt)
+    if pixels is not None:
+        cols, rws = (np.asarray(p, dtype=np.float64) for p in pixels)
+        xs = (cols[:, None] + off[None, :]) / width                                 # (P, k)
+        ys = (rws[:, None] + off[None, :]) / height
+        u = np.broadcast_to(xs[:, None, :], (len(xs), k, k)).reshape(-1).astype(dt)
+        v = np.broadcast_to(1.0 - ys[:, :, None], (len(ys), k, k)).reshape(-1).astype(dt)
+    else:
+        y0, y1 = rows if rows is not None else (0, height)
+        xs = (np.arange(width, dtype=np.float64)[:, None] + off[None, :]) / width      # (W, k)
+        ys = (np.arange(y0, y1, dtype=np.float64)[:, None] + off[None, :]) / height    # (R, k)
+        nr = y1 - y0
+        u = np.broadcast_to(xs[None, :, None, :], (nr, width, k, k)).reshape(-1).astype(dt)
+        v = np.broadcast_to(1.0 - ys[:, None, :, None], (nr, width, k, k)).reshape(-1).astype(dt)
     normal, eye, view = bake_directions(context, side)
     zero = dt.type(0.0)
     return {"u": u, "v": v, "position": (u, v, zero),

@@ -48,6 +48,7 @@ class Baked(Outcome):
     result: Optional[object] = None     # matc.runtime.bake.BakeResult, when written to a file
     pixels: Optional[object] = None     # (height, width, channels) array, when baked to memory
     imports: tuple = ()                 # real paths of the files the source's imports read
+    sampling: Optional[object] = None   # matc.runtime.sampling.SamplingChoice, for --samples auto
 
 
 @dataclass
@@ -215,17 +216,29 @@ def prepare_bake(source, out: Optional[str] = None, *, settings=None, material: 
 
         from matc.runtime.bake import check_settings, file_kind
         from matc.runtime.evaluate import check_context
-        check_settings(settings)
-        if out is not None:
-            file_kind(out)
+        from matc.runtime.sampling import AUTO
+        auto = settings.samples == AUTO
+        check_settings(dataclasses.replace(settings, samples=1) if auto else settings)
+        kind = file_kind(out) if out is not None else None
         missing = check_context(mat, settings.output, settings.side, ctx)
         if missing:
             got.diagnostics.extend(missing)
             return got, None
+        if auto:
+            settings = choose_samples(mat, settings, ctx, kind)
+            got.sampling = settings.sampling
         return got, BakeJob(mat, settings, ctx, _sha256(source) if out is not None else None)
     except MatcError as e:
         got.diagnostics.extend(e.diagnostics)
     return got, None
+
+
+def choose_samples(material, settings, context, kind: Optional[str]):
+    """``settings`` with samples chosen by measurement for a file of ``kind``
+    (matc.runtime.sampling; None: a bake to memory)."""
+    from matc.runtime import sampling
+    choice = sampling.choose_samples(material, settings, context, sampling.encoding_for(kind, role=settings.role))
+    return dataclasses.replace(settings, samples=choice.samples, sampling=choice)
 
 
 def bake_texture(source, out: Optional[str] = None, *, settings=None, material: Optional[str] = None,

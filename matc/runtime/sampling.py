@@ -1,0 +1,189 @@
+"""How many samples per pixel a bake needs, chosen by measurement
+(``--samples auto``).
+
+A bake box-filters each pixel over a k x k stratified grid of samples.  Too
+few samples alias: a checker finer than the pixels bakes to one of its
+colours instead of their mean.  ``choose_samples`` measures the error
+instead of guessing:
+
+* probe pixels: PROBE_PIXELS pixels scattered over the image at the bake's
+  real size (so the frequencies are the ones the bake meets), at fixed
+  positions (deterministic): a sample of one-pixel tiles;
+* the reference: those pixels at REFERENCE_SAMPLES (16 x 16) samples, in the
+  bake's own precision (so the measure is the sampling error alone);
+* candidates 1, 4, 9, ... 64 in turn: the largest difference from the
+  reference over the probe pixels, in the file's encoding (sRGB-encoded for
+  colour in 8- and 16-bit files, linear otherwise), measured in the output's
+  quantisation steps (1/255 for 8-bit, 1/65535 for 16-bit, one unit in the
+  last place of a half at the reference's value for EXR; float EXRs use
+  half's step: no count reaches a float's);
+* the choice: the smallest count whose error is below half a step.  Where
+  none is, the largest (64, or what a wide bake's row allows), and the choice says the target was not met (a
+  hard edge at an arbitrary position keeps an error of about 1/(2k) of its
+  contrast at any k: only more samples reduce it, slowly).
+
+A material whose output folds to a constant needs one sample and no probe.
+The probe evaluates with the numpy evaluator whatever engine bakes.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+CANDIDATES = (1, 4, 9, 16, 25, 36, 49, 64)
+REFERENCE_SAMPLES = 256
+PROBE_PIXELS = 1024
+AUTO = "auto"
+
+
+@dataclass(frozen=True)
+class SamplingChoice:
+    """What ``--samples auto`` chose, and the measurement behind it."""
+    samples: int
+    error_steps: float          # the chosen count's largest error, in quantisation steps
+    error: float                # the same, in the file's encoded units
+    target: str                 # the encoding the steps are of: "8-bit", "16-bit", "half"
+    reference: int              # samples per pixel of the reference
+    probe_pixels: int
+    met: bool                   # error_steps < 0.5
+    tried: tuple = ()           # (samples, error_steps) of each count measured, in order
+
+    def describe(self) -> str:
+        how = f"against {self.reference} samples on {self.probe_pixels} probe pixels"
+        if not self.probe_pixels:
+            return f"--samples auto: {self.samples} (the output is constant)"
+        if self.met:
+            return (f"--samples auto: {self.samples} (largest error {self.error_steps:.3g} of a {self.target} "
+                    f"step, {how}; the target is below 0.5)")
+        return (f"--samples auto: {self.samples}, the most it tries; its largest error is {self.error_steps:.3g} "
+                f"{self.target} steps ({self.error:.3g}), {how}, above the target of 0.5 (hard edges alias "
+                f"at any count: give --samples N to trade time for less)")
+
+    def to_json(self) -> dict:
+        return {"samples": self.samples, "error_steps": _finite(self.error_steps), "error": _finite(self.error),
+                "target": self.target, "reference": self.reference, "probe_pixels": self.probe_pixels,
+                "met": self.met, "tried": [[n, _finite(e)] for n, e in self.tried]}
+
+
+def _finite(x: float):
+    return x if math.isfinite(x) else ("inf" if x > 0 else "nan")
+
+
+# --------------------------------------------------------------------------- the output's encoding
+
+
+@dataclass(frozen=True)
+class Encoding:
+    """How a file stores a value, as far as its error goes."""
+    target: str                 # "8-bit", "16-bit" or "half"
+    srgb: bool                  # colour in an integer file: sRGB-encoded
+
+    def encode(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=np.float64)
+        if self.target == "half":
+            return x
+        x = np.clip(np.nan_to_num(x, nan=0.0), 0.0, 1.0)
+        if self.srgb:
+            x = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
+        return x
+
+    def step(self, reference: np.ndarray) -> np.ndarray:
+        """The quantisation step at each (encoded) reference value."""
+        if self.target == "8-bit":
+            return np.full(reference.shape, 1.0 / 255.0)
+        if self.target == "16-bit":
+            return np.full(reference.shape, 1.0 / 65535.0)
+        mag = np.maximum(np.abs(np.nan_to_num(reference, nan=0.0, posinf=0.0, neginf=0.0)), 2.0 ** -14)
+        return 2.0 ** (np.floor(np.log2(mag)) - 10)
+
+
+def encoding_for(kind: Optional[str], bits: Optional[int] = None, role: str = "color") -> Encoding:
+    """The encoding of a file of ``kind`` ("png", "tif", "exr", ...; None: a
+    bake to memory, judged as a half EXR) with ``bits`` per channel (integer
+    formats; default 8 for PNG, 16 otherwise) for a map of ``role``."""
+    if kind in (None, "exr", "tx"):
+        return Encoding("half", False)
+    if bits is None:
+        bits = 8 if kind == "png" else 16
+    return Encoding("8-bit" if bits == 8 else "16-bit", role == "color")
+
+
+# --------------------------------------------------------------------------- the probe
+
+
+def probe_pixels(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """(columns, rows) of the probe pixels: PROBE_PIXELS of them spread over
+    the image by the R2 low-discrepancy sequence (every pixel of a smaller
+    image), none repeated, in a fixed order.  Scattered pixels meet the
+    edges of a pattern about as often as the image has them, which a few
+    clustered tiles would not."""
+    n = width * height
+    if n <= PROBE_PIXELS:
+        idx = np.arange(n)
+    else:
+        g = 1.32471795724474602596          # the plastic number: R2's generator
+        i = np.arange(PROBE_PIXELS, dtype=np.float64)
+        x = np.floor(width * ((0.5 + i / g) % 1.0)).astype(np.int64)
+        y = np.floor(height * ((0.5 + i / (g * g)) % 1.0)).astype(np.int64)
+        idx = np.unique(y * width + x)
+    return idx % width, idx // width
+
+
+def _probe(material, settings, context, samples: int, pixels) -> np.ndarray:
+    """The probe pixels baked at ``samples``, in the file's channels, flat."""
+    from matc.runtime.bake import BAND_POINTS, to_channels
+    from matc.runtime.evaluate import evaluate, plane_points
+    cols, rows = pixels
+    step = max(1, BAND_POINTS // samples)
+    out = []
+    for a in range(0, len(cols), step):
+        pts = plane_points(settings.width, settings.height, context=context, samples=samples, side=settings.side,
+                           dtype=settings.dtype, pixels=(cols[a:a + step], rows[a:a + step]))
+        vals = evaluate(material, settings.output, settings.side, points=pts, context=context,
+                        dtype=settings.dtype)
+        with np.errstate(all="ignore"):
+            px = vals.reshape(1, -1, samples, 3).mean(axis=2, dtype=settings.dtype)
+        out.append(to_channels(px, settings).reshape(-1))
+    return np.concatenate(out)
+
+
+def error_steps(got: np.ndarray, reference: np.ndarray, encoding: Encoding) -> tuple[float, float]:
+    """The largest difference of ``got`` from ``reference`` once encoded: in
+    quantisation steps and in encoded units.  Equal non-finite values agree;
+    a non-finite value against anything else is an infinite error."""
+    a, b = encoding.encode(got), encoding.encode(reference)
+    with np.errstate(all="ignore"):
+        diff = np.abs(a - b)
+        same = (a == b) | (np.isnan(a) & np.isnan(b))
+        diff = np.where(same, 0.0, np.where(np.isfinite(diff), diff, np.inf))
+        steps = diff / encoding.step(b)
+    if diff.size == 0:
+        return 0.0, 0.0
+    return float(steps.max()), float(diff.max())
+
+
+def choose_samples(material, settings, context, encoding: Encoding) -> SamplingChoice:
+    """The smallest of CANDIDATES whose measured error is below half a step
+    of ``encoding`` (see the module docstring).  ``settings.samples`` is
+    ignored; the rest of ``settings`` is the bake's."""
+    from matc.runtime.evaluate import constant_values, output_root
+    root = output_root(material, settings.output, settings.side)
+    if root in constant_values(material):
+        return SamplingChoice(1, 0.0, 0.0, encoding.target, REFERENCE_SAMPLES, 0, True, ((1, 0.0),))
+    from matc.runtime.evaluate import image_size_problems
+    # a row of a wide bake holds at most MAX_ROW_SAMPLES samples: fewer counts are open to it
+    counts = [n for n in CANDIDATES if not image_size_problems(settings.width, settings.height, n)] or [1]
+    pixels = probe_pixels(settings.width, settings.height)
+    reference = _probe(material, settings, context, REFERENCE_SAMPLES, pixels)
+    probed = len(pixels[0])
+    tried = []
+    for n in counts:
+        steps, err = error_steps(_probe(material, settings, context, n, pixels), reference, encoding)
+        tried.append((n, steps))
+        if steps < 0.5:
+            return SamplingChoice(n, steps, err, encoding.target, REFERENCE_SAMPLES, probed, True, tuple(tried))
+    return SamplingChoice(counts[-1], steps, err, encoding.target, REFERENCE_SAMPLES, probed, False,
+                          tuple(tried))
