@@ -151,7 +151,8 @@ def test_cli_quick_table(tmp_path):
     r = run_cli("bench", str(STDLIB / "marble.mat"), "--quick")
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()
-    assert len(lines) == 2 + 5 and all(l.startswith("64x64") for l in lines[2:])
+    assert len(lines) == 2 + 5 + 1 and all(l.startswith("64x64") for l in lines[2:-1])
+    assert lines[-1].startswith("recommended for 1024x1024 8-bit: --samples 1 --precision float32 --engine ")
 
 
 @pytest.mark.parametrize("args, rc, code", [

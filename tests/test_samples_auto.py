@@ -166,3 +166,17 @@ def test_a_build_manifest_takes_auto(tmp_path):
     assert r.returncode == 0, r.stderr
     rec = json.loads(_read(tmp_path / "out" / "gradient.png")[1].get_string_attribute("matc:samples_auto"))
     assert rec["samples"] == 1
+
+
+def test_bench_recommends_what_auto_chooses_at_the_target_size(tmp_path, board):
+    src = tmp_path / "fine.mat"
+    src.write_text(CHECKER)
+    r = matc("bench", str(src), "--quick", "--target", "8", "--bitmap", f"4={board}", "--memory", "off")
+    assert r.returncode == 0, r.stderr
+    last = r.stdout.decode().splitlines()[-1]
+    assert last.startswith("recommended for 8x8 8-bit: --samples 4 --precision float32 --engine numpy")
+    r = matc("bench", str(src), "--quick", "--target", "8", "--target-format", "png16", "--bitmap", f"4={board}",
+             "--format", "json")
+    rec = json.loads(r.stdout)["recommendation"]
+    assert rec["target"] == "16-bit" and rec["samples"]["samples"] == 4 and rec["engine"] == "numpy"
+    assert "too small" in rec["engine_why"]

@@ -58,6 +58,10 @@ def _ints(text: str, what: str, top: int) -> list[int]:
 @click.option("--memory", type=click.Choice(["separate", "inline", "off"]), default="separate",
               show_default=True,
               help="Peak memory from an extra traced run (separate), from the timed run (inline), or not at all.")
+@click.option("--target", type=SIZE, default="1024", show_default=True,
+              help="The size the material will really be baked at: recommend samples, precision and engine for it.")
+@click.option("--target-format", type=click.Choice(["png", "png16", "tif", "exr"]), default="png",
+              show_default=True, help="The file it will be baked to (its quantisation step sets the target error).")
 @click.option("--quick", is_flag=True,
               help="A small grid: size 64, 1 and 4 samples, memory traced inline.")
 @click.option("-f", "--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True,
@@ -65,11 +69,14 @@ def _ints(text: str, what: str, top: int) -> list[int]:
 @context_options
 @click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True)
 @color_option
-def command(file, material, label, side, sizes, samples_, precisions, repeat, memory, quick, fmt, scene,
+def command(file, material, label, side, sizes, samples_, precisions, repeat, memory, target, target_format, quick,
+            fmt, scene,
             layers, bitmaps, lights, environment, time_, input_format, color):
     """Bake FILE's material at a grid of settings (precision, samples per pixel,
     alternative path, size) and report, per bake, wall time, peak memory, and
-    max abs error and PSNR against a float64 64-sample reference.
+    max abs error and PSNR against a float64 64-sample reference; then the
+    settings to bake it with at --target size (what --samples auto chooses,
+    the cheaper precision where it changes no output step, the engine).
 
     Exit status: 0 measured, 1 the material has errors or reads what the
     context lacks, 2 usage or I/O trouble.
@@ -90,7 +97,9 @@ def command(file, material, label, side, sizes, samples_, precisions, repeat, me
     try:
         res = api.bench(file, material=material, context=options, input_format=input_kind(input_format),
                         progress=progress, output=label, side=side, sizes=size_list, samples=sample_list,
-                        precisions=list(precisions) or None, repeat=repeat, memory=memory)
+                        precisions=list(precisions) or None, repeat=repeat, memory=memory, target=target,
+                        target_kind="png" if target_format == "png16" else target_format,
+                        target_bits=16 if target_format == "png16" else None)
     finally:
         if tty:
             sys.stderr.write("\r\033[K")

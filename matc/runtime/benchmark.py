@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 import time
 import tracemalloc
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Optional, Sequence
 
 import numpy as np
@@ -75,6 +75,63 @@ class Bench:
     alternatives: tuple          # the paths benchmarked: ("a",) or ("a", "b")
     rows: tuple = field(default_factory=tuple)
     memory: str = "separate"     # how peak_mib was measured (MEMORY)
+    recommendation: Optional["Recommendation"] = None
+
+
+@dataclass(frozen=True)
+class Recommendation:
+    """The settings a bake of the material at its real size should use: the
+    samples --samples auto chooses, the cheaper precision where the dearer
+    one changes no output step, and the engine auto bakes them with."""
+    width: int
+    height: int
+    target: str                 # the output's encoding: "8-bit", "16-bit", "half"
+    sampling: object            # matc.runtime.sampling.SamplingChoice (float32)
+    precision: str
+    precision_steps: float      # float32 against float64 at those samples, in output steps
+    engine: str
+    engine_why: str
+
+    def line(self) -> str:
+        s = self.sampling
+        sampled = (f"sampling error {s.error_steps:.2g} of a step against {s.reference} samples" if s.probe_pixels
+                   else "the output is constant")
+        if not s.met:
+            sampled += ", above the target of 0.5: hard edges"
+        return (f"recommended for {self.width}x{self.height} {self.target}: --samples {s.samples} --precision "
+                f"{self.precision} --engine {self.engine} ({sampled}; float32 differs from float64 by "
+                f"{self.precision_steps:.2g} steps; {self.engine_why})")
+
+    def to_json(self) -> dict:
+        return {"width": self.width, "height": self.height, "target": self.target,
+                "samples": self.sampling.to_json(), "precision": self.precision,
+                "precision_steps": _num(self.precision_steps), "engine": self.engine, "engine_why": self.engine_why,
+                "line": self.line()}
+
+
+def recommend(material: Material, context: BakeContext, *, output: str, side: str, width: int, height: int,
+              kind: str = "png", bits: Optional[int] = None) -> Recommendation:
+    """What a bake to a ``kind`` file at ``width`` x ``height`` should use (see
+    Recommendation)."""
+    from matc.runtime import sampling
+    from matc.runtime.bake import resolve_engine
+    st = BakeSettings(output=output, side=side, width=width, height=height, precision="float32")
+    check_settings(st)
+    enc = sampling.encoding_for(kind, bits, role=st.role)
+    choice = sampling.choose_samples(material, st, context, enc)
+    pixels = sampling.probe_pixels(width, height)
+    n = choice.samples
+    if choice.probe_pixels:
+        p32 = sampling.probe(material, st, context, n, pixels)
+        p64 = sampling.probe(material, replace(st, precision="float64"), context, n, pixels)
+        steps = sampling.error_steps(p32, p64, enc)[0]
+    else:
+        steps = 0.0
+    precision = "float32" if steps < 0.5 else "float64"
+    engine, passed = resolve_engine(BakeSettings(output=output, side=side, width=width, height=height, samples=n,
+                                                 precision=precision, engine="auto"), material)
+    why = "what auto takes here" if not passed else "auto passes over " + "; ".join(passed)
+    return Recommendation(width, height, enc.target, choice, precision, steps, engine, why)
 
 
 def uses_alternative(material: Material, output: str, side: str, context: BakeContext) -> bool:
@@ -137,11 +194,14 @@ MEMORY = ("separate", "inline", "off")
 def run_bench(material: Material, context: Optional[BakeContext] = None, *, output: str = "color",
               side: str = "front", sizes: Sequence = SIZES, samples: Sequence[int] = SAMPLES,
               precisions: Sequence[str] = PRECISIONS, alternatives: Optional[Sequence[str]] = None,
-              repeat: int = 1, memory: str = "separate", progress=None) -> Bench:
+              repeat: int = 1, memory: str = "separate", progress=None,
+              target: Optional[tuple] = None, target_kind: str = "png", target_bits: Optional[int] = None) -> Bench:
     """Bake ``material`` over the grid and compare each bake with its size's
     reference.  ``sizes`` holds N or (W, H); ``alternatives`` None means
     ("a", "b") when the output reads an alternative, else ("a",).
     ``memory`` is one of MEMORY (see the module docstring).
+    ``target`` (W, H): also recommend settings for a bake of that size to a
+    ``target_kind`` file (:func:`recommend`).
     ``progress(text)`` is told what runs next."""
     context = context or BakeContext()
     sizes = [(s, s) if isinstance(s, int) else tuple(s) for s in sizes]
@@ -179,7 +239,13 @@ def run_bench(material: Material, context: Optional[BakeContext] = None, *, outp
                     err, psnr = compare(px, ref)
                     rows.append(Row(w, h, precision, n, alt, s2, p2, err, psnr))
         rows.append(Row(w, h, ref_p, ref_n, alternatives[0], secs, peak, 0.0, math.inf, reference=True))
-    return Bench(material.name, output, side, tuple(alternatives), tuple(rows), memory)
+    advice = None
+    if target is not None:
+        if progress:
+            progress(f"choosing settings for {target[0]}x{target[1]}")
+        advice = recommend(material, context.replace(alternative=alternatives[0], alternatives={}), output=output,
+                           side=side, width=target[0], height=target[1], kind=target_kind, bits=target_bits)
+    return Bench(material.name, output, side, tuple(alternatives), tuple(rows), memory, advice)
 
 
 # --------------------------------------------------------------------------- reports
@@ -207,6 +273,7 @@ def to_json(bench: Bench, file: Optional[str] = None) -> dict:
         "memory": bench.memory,
         "memory_unit": "MiB, tracemalloc peak above the start of the bake",
         "rows": rows,
+        "recommendation": bench.recommendation.to_json() if bench.recommendation is not None else None,
     }
 
 
@@ -240,4 +307,6 @@ def format_table(bench: Bench, file: Optional[str] = None) -> str:
     for l in lines:
         cells = [c.ljust(widths[i]) if i < 3 else c.rjust(widths[i]) for i, c in enumerate(l[:-1])]
         out.append("  ".join(cells) + "  " + l[-1] + "\n")
+    if bench.recommendation is not None:
+        out.append(bench.recommendation.line() + "\n")
     return "".join(out)

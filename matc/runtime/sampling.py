@@ -132,7 +132,7 @@ def probe_pixels(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
     return idx % width, idx // width
 
 
-def _probe(material, settings, context, samples: int, pixels) -> np.ndarray:
+def probe(material, settings, context, samples: int, pixels) -> np.ndarray:
     """The probe pixels baked at ``samples``, in the file's channels, flat."""
     from matc.runtime.bake import BAND_POINTS, to_channels
     from matc.runtime.evaluate import evaluate, plane_points
@@ -177,11 +177,11 @@ def choose_samples(material, settings, context, encoding: Encoding) -> SamplingC
     # a row of a wide bake holds at most MAX_ROW_SAMPLES samples: fewer counts are open to it
     counts = [n for n in CANDIDATES if not image_size_problems(settings.width, settings.height, n)] or [1]
     pixels = probe_pixels(settings.width, settings.height)
-    reference = _probe(material, settings, context, REFERENCE_SAMPLES, pixels)
+    reference = probe(material, settings, context, REFERENCE_SAMPLES, pixels)
     probed = len(pixels[0])
     tried = []
     for n in counts:
-        steps, err = error_steps(_probe(material, settings, context, n, pixels), reference, encoding)
+        steps, err = error_steps(probe(material, settings, context, n, pixels), reference, encoding)
         tried.append((n, steps))
         if steps < 0.5:
             return SamplingChoice(n, steps, err, encoding.target, REFERENCE_SAMPLES, probed, True, tuple(tried))
