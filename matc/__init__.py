@@ -2,15 +2,16 @@
 
 The library API (matc.api) is reachable from here, loaded on first use so
 that ``import matc`` stays cheap: ``matc.compile``, ``matc.lint``,
-``matc.fmt``, ``matc.import_``, ``matc.bake_texture``, ``matc.render_preview``,
-``matc.bench``, ``matc.Source``, ``matc.ContextOptions``, ``matc.BakeSettings``, ``matc.exit_status``.
+``matc.fmt``, ``matc.import_``, ``matc.bake_texture``, ``matc.bake_set``, ``matc.render_preview``,
+``matc.bench``, ``matc.Source``, ``matc.ContextOptions``, ``matc.BakeSettings``, ``matc.MapOptions``,
+``matc.exit_status``.
 (fmt, bake_texture and render_preview are verbs, as the commands are.)"""
 __version__ = "0.1.0"
 
-_API = ("compile", "lint", "fmt", "import_", "bake_texture", "render_preview", "bench", "Source",
+_API = ("compile", "lint", "fmt", "import_", "bake_texture", "bake_set", "render_preview", "bench", "Source",
         "ContextOptions", "exit_status")
 #: Loaded only when asked for: the bake settings bring numpy.
-_RUNTIME = {"BakeSettings": "matc.runtime.bake"}
+_RUNTIME = {"BakeSettings": "matc.runtime.bake", "MapOptions": "matc.runtime.maps"}
 
 
 def __getattr__(name):

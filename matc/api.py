@@ -14,6 +14,7 @@ nor OpenImageIO; bake_texture, render_preview and bench load them when called.
     fmt(source)                   -> Formatted  the canonical layout      matc fmt
     import_(source)               -> Imported   matc source from data     matc import
     bake_texture(source, out)     -> Baked      a texture (file or array) matc bake
+    bake_set(source, pattern, maps=...) -> BakedSet  texture sets     matc bake --map
     render_preview(source, out)   -> Previewed  a lit sphere              matc preview
     bench(source, sizes=...)      -> Benched    speed against accuracy    matc bench
 """
@@ -29,19 +30,21 @@ from matc.system.inputs import Source, read_text, source_name
 from matc.ir.fragments import Program
 
 __all__ = ["Source", "ContextOptions", "exit_status", "compile", "lint", "fmt", "import_", "bake_texture",
-           "render_preview", "bench", "Compiled", "Linted", "Formatted", "Imported", "Baked", "Previewed",
-           "Benched"]
+           "bake_set", "render_preview", "bench", "Compiled", "Linted", "Formatted", "Imported", "Baked",
+           "BakedSet", "Previewed", "Benched"]
 
 if TYPE_CHECKING:       # for readers and type checkers; at run time see __getattr__
     from matc.readers.importer import Imported, import_source as import_
     from matc.runtime.render import Baked, Benched, ContextOptions, Previewed, bake_texture, bench, render_preview
+    from matc.runtime.render_set import BakedSet, bake_set
 
 #: Defined elsewhere and loaded on first use: ``matc lint`` never pays for
 #: the importer's or the renderer's imports.
 _ELSEWHERE = {"Imported": ("matc.readers.importer", "Imported"),
               "import_": ("matc.readers.importer", "import_source"),
               **{n: ("matc.runtime.render", n) for n in ("Baked", "Benched", "ContextOptions", "Previewed",
-                                                          "bake_texture", "bench", "render_preview")}}
+                                                          "bake_texture", "bench", "render_preview")},
+              **{n: ("matc.runtime.render_set", n) for n in ("BakedSet", "bake_set")}}
 
 
 def __getattr__(name):

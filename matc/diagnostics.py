@@ -113,6 +113,7 @@ CODES: dict[str, Code] = {c.code: c for c in (
     Code("E702", "bad-scene", _E, "A scene file that is not JSON or does not follow matc-scene.schema.json.", TROUBLE),
     Code("E703", "bad-image", _E, "An image (texture bitmap, environment) that cannot be read.", TROUBLE),
     Code("N704", "scene-dropped", _N, "What a scene file made matc drop: outputs or sides the scene does not render, alternative paths it does not take."),
+    Code("W710", "albedo-not-separable", _W, "An albedo map (bake --map albedo) of a colour that reaches the lighting through a fragment other than sums and products with it (a ramp over light()): the map is the colour with light 1 and reflection 0, which is not the unlit colour."),
     # the command line
     Code("E900", "io-error", _E, "An output file cannot be written.", TROUBLE),
     Code("E901", "usage", _E, "The command line asks for something matc cannot do.", TROUBLE),

@@ -1,6 +1,8 @@
-"""matc bake: a material's output baked to an EXR or PNG texture."""
+"""matc bake: a material's output baked to an EXR or PNG texture, or a
+texture set (--map) of one or more materials."""
 from __future__ import annotations
 
+import json
 import sys
 
 import click
@@ -39,13 +41,28 @@ class _Progress:
 
 
 @click.command("bake", cls=RenamedOptions,
-               renamed=LABEL_RENAMES + (Renamed("--format", "--pixel-type", why="--format is a report's format"),))
+               renamed=LABEL_RENAMES + (Renamed("--format", "--pixel-type", why="--format is a report's format",
+                                                only_values=("half", "float")),))
 @click.argument("file", type=click.Path(allow_dash=True))
 @click.option("-o", "--output", "out", required=True, type=click.Path(dir_okay=False),
-              help="The texture to write: .exr (half/float, zip) or .png (8-bit).")
-@click.option("-m", "--material", help="Which material of FILE (needed when it has several).")
-@click.option("--label", "label", default="color", show_default=True,
-              help="Output label to bake: color, displacement (a one-channel height), or another label.")
+              help="The texture to write: .exr (half/float, zip) or .png (8-bit); with --map a pattern "
+                   "of {material} and {map} (out/{material}_{map}.png).")
+@click.option("-m", "--material", "materials", multiple=True,
+              help="Which material of FILE (needed when it has several; with --map repeatable, and every "
+                   "material when none is given and -o has {material}).")
+@click.option("--label", "label", default=None,
+              help="Output label to bake: color (the default), displacement (a one-channel height), or "
+                   "another label.")
+@click.option("--map", "maps", multiple=True, metavar="MAP",
+              help="A map of the texture set to write (repeatable): color, albedo, normal, height, "
+                   "reflection or an output label; all from one evaluation (matc-bake(1), MAPS).")
+@click.option("--normal-strength", type=FINITE, default=1.0, show_default=True,
+              help="Scale of the slope in a normal map (1: the displacement in units of the plane).")
+@click.option("--normal-convention", type=click.Choice(["opengl", "directx"]), default="opengl",
+              show_default=True, help="opengl: +Y up (Blender, Unity, Godot, glTF); directx: -Y (Unreal).")
+@click.option("--height-range", type=click.Choice(["normalized", "absolute"]), default="normalized",
+              show_default=True, help="A height map normalised to [0, 1] (its range in the metadata) or "
+                                      "the displacement's own values.")
 @click.option("--side", type=click.Choice(["front", "back"]), default="front", show_default=True)
 @click.option("--size", type=SIZE, default="1024", show_default=True, help="W or WxH pixels.")
 @click.option("--samples", type=click.IntRange(1, MAX_SAMPLES), default=1, show_default=True,
@@ -71,33 +88,74 @@ class _Progress:
 @click.option("--time", "time_", type=FINITE, help="The value of animation fragments (default 0).")
 @click.option("--shrink-constant", is_flag=True, help="Write a bake whose pixels are all equal as 1x1.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no notes.")
+@click.option("-f", "--format", "report", type=click.Choice(["text", "json"]), default="text", show_default=True,
+              help="json: what was written (each map's file, role, size, metadata) on standard output.")
 @click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True)
 @color_option
-def command(file, out, material, label, side, size, samples, precision, fmt, engine, scene, layers, bitmaps,
-            lights, environment, normal, view, alternative, time_, shrink_constant, quiet, input_format, color):
+def command(file, out, materials, label, maps, normal_strength, normal_convention, height_range, side, size,
+            samples, precision, fmt, engine, scene, layers, bitmaps, lights, environment, normal, view, alternative,
+            time_, shrink_constant, quiet, report, input_format, color):
     """Bake FILE's material to a texture: its OUTPUT on the bake plane (the unit
-    square, u right, v up, viewed head-on), lit by the bake context.
+    square, u right, v up, viewed head-on), lit by the bake context; or, with
+    --map, a texture set of maps from one evaluation.
 
     Exit status: 0 baked, 1 the material has errors or reads what the context
     lacks, 2 usage or I/O trouble.  No partial file is ever left behind.
     """
     from matc.runtime.bake import BakeSettings
     width, height = size
-    settings = BakeSettings(output=label, side=side, width=width, height=height, samples=samples,
+    if maps and (label is not None or shrink_constant):
+        raise click.UsageError(f"--map bakes a texture set; {'--label' if label is not None else '--shrink-constant'}"
+                               " is for a single output (bake a label as --map LABEL)")
+    if not maps and len(materials) > 1:
+        raise click.UsageError("several --material need --map (a texture set with {material} in -o)")
+    settings = BakeSettings(output=label or "color", side=side, width=width, height=height, samples=samples,
                             precision=precision, format=fmt, engine=engine, shrink_constant=shrink_constant)
     options = api.ContextOptions(scene=scene, layers=layers, bitmaps=bitmaps, lights=lights,
                                  environment=environment, time=time_, alternative=alternative)
     bar = _Progress(not quiet and sys.stderr.isatty(), f"{width}x{height}")
     try:
-        res = api.bake_texture(file, out, settings=settings, material=material, context=options, normal=normal,
-                               view=view, input_format=input_kind(input_format), progress=bar)
+        if maps:
+            from matc.runtime.maps import MapOptions
+            mopts = MapOptions(normal_strength=normal_strength, normal_convention=normal_convention,
+                               height_range=height_range)
+            res = api.bake_set(file, out, maps=maps, materials=materials or None, settings=settings,
+                               map_options=mopts, context=options, normal=normal, view=view,
+                               input_format=input_kind(input_format), progress=bar)
+        else:
+            res = api.bake_texture(file, out, settings=settings, material=materials[0] if materials else None,
+                                   context=options, normal=normal, view=view, input_format=input_kind(input_format),
+                                   progress=bar)
     finally:
         bar.end()
     show(res.diagnostics, color, Severity.WARNING if quiet else Severity.NOTE)
+    if maps:
+        if report == "json" and res.ok:
+            click.echo(_json([_set_json(ts) for ts in res.sets], res.engine))
+        raise SystemExit(res.exit_status())
     baked = res.result
+    if baked is not None and report == "json":
+        one = {"material": res.material, "maps": [{"map": settings.output, "path": baked.path,
+                                                   "role": "data" if settings.output == "displacement" else "color",
+                                                   "width": baked.width, "height": baked.height,
+                                                   "channels": list(baked.channels), "metadata": {}}]}
+        click.echo(_json([one], baked.engine))
     if baked is not None and baked.constant is not None and not quiet:
         vals = ", ".join(f"{v:.9g}" for v in baked.constant)
         what = "written as 1x1" if (baked.width, baked.height) == (1, 1) and (width, height) != (1, 1) \
             else "--shrink-constant writes it as 1x1"
         click.echo(f"matc bake: the bake is constant ({vals}); {what}", err=True)
     raise SystemExit(res.exit_status())
+
+
+def _set_json(ts) -> dict:
+    return {"material": ts.material,
+            "maps": [{"map": m.map, "path": m.path, "role": m.role, "width": m.width, "height": m.height,
+                      "channels": list(m.channels), "metadata": dict(m.metadata)} for m in ts.maps]}
+
+
+def _json(sets: list, engine: str) -> str:
+    """Format matc-bake-set, version 1 (matc-bake(1), JSON OUTPUT)."""
+    from matc.display import json_safe
+    return json_safe(json.dumps({"format": "matc-bake-set", "version": 1, "engine": engine, "sets": sets},
+                                indent=2, allow_nan=False))

@@ -92,6 +92,9 @@ class Renamed:
     new: str
     only_with: tuple[str, ...] = ()
     why: str = ""
+    #: the old name is the deprecated one only with one of these values (bake's
+    #: --format half|float is --pixel-type; --format json is the report's format)
+    only_values: tuple[str, ...] = ()
 
 
 def _given(args: list[str]) -> set[str]:
@@ -110,9 +113,11 @@ def rewrite_renamed(args: list[str], renamed: tuple[Renamed, ...]) -> tuple[list
     cut = args.index("--") if "--" in args else len(args)
     given = _given(args[:cut])
     out, used = [], []
-    for a in args[:cut]:
+    for i, a in enumerate(args[:cut]):
         name, eq, value = a.partition("=") if a.startswith("--") else (a, "", "")
-        rule = next((r for r in renamed if r.old == name and (not r.only_with or given & set(r.only_with))), None)
+        given_value = value if eq else (args[i + 1] if i + 1 < cut else "")
+        rule = next((r for r in renamed if r.old == name and (not r.only_with or given & set(r.only_with))
+                     and (not r.only_values or given_value in r.only_values)), None)
         if rule is None:
             out.append(a)
             continue

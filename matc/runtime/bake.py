@@ -54,7 +54,7 @@ from matc.system.atomic import atomic_path, write_error
 from matc.runtime.context import BakeContext
 from matc.diagnostics import MatcError, diag
 from matc.display import display, json_safe
-from matc.runtime.evaluate import evaluate, image_size_problems, plane_points, sample_offsets
+from matc.runtime.evaluate import evaluate_roots, image_size_problems, output_root, plane_points, sample_offsets
 from matc.ir.fragments import Material
 
 #: Surface points evaluated at once (a band is this many points, at least one row).
@@ -117,6 +117,33 @@ def _tile(points: dict, start: int, end: int, n: int) -> dict:
     return {k: cut(v) for k, v in points.items()}
 
 
+def evaluate_tiled(material: Material, roots: list, settings: BakeSettings, context: BakeContext,
+                   points: dict) -> list:
+    """``evaluate_roots`` over ``points`` in tiles of BAND_POINTS points, each
+    on its own (so the same values come out whatever the band size)."""
+    total = len(points["u"])
+    if total <= BAND_POINTS:
+        return evaluate_roots(material, roots, points=points, context=context, dtype=settings.dtype)
+    outs = [np.empty((total, 3), dtype=settings.dtype) for _ in roots]
+    for start in range(0, total, BAND_POINTS):
+        end = min(total, start + BAND_POINTS)
+        got = evaluate_roots(material, roots, points=_tile(points, start, end, total), context=context,
+                             dtype=settings.dtype)
+        for out, vals in zip(outs, got):
+            out[start:end] = vals
+    return outs
+
+
+def box_filter(vals: np.ndarray, settings: BakeSettings, rows: tuple[int, int]) -> np.ndarray:
+    """(points, C) values of pixel rows ``rows``, ordered as plane_points orders
+    them, -> (rows, width, C), the mean over each pixel's samples."""
+    n = rows[1] - rows[0]
+    if settings.samples == 1:
+        return vals.reshape(n, settings.width, -1)
+    with np.errstate(all="ignore"):
+        return vals.reshape(n, settings.width, settings.samples, -1).mean(axis=2, dtype=settings.dtype)
+
+
 def numpy_engine(material: Material, settings: BakeSettings, context: BakeContext,
                  rows: tuple[int, int]) -> np.ndarray:
     """The numpy evaluator over pixel rows ``rows``, box-filtered over the
@@ -125,24 +152,8 @@ def numpy_engine(material: Material, settings: BakeSettings, context: BakeContex
     BAND_POINTS points, each on its own, so the same pixels come out."""
     pts = plane_points(settings.width, settings.height, context=context, samples=settings.samples,
                        rows=rows, side=settings.side, dtype=settings.dtype)
-    total = len(pts["u"])
-
-    def values(points):
-        return evaluate(material, settings.output, settings.side, points=points, context=context,
-                        dtype=settings.dtype)
-
-    if total <= BAND_POINTS:
-        vals = values(pts)
-    else:
-        vals = np.empty((total, 3), dtype=settings.dtype)
-        for start in range(0, total, BAND_POINTS):
-            end = min(total, start + BAND_POINTS)
-            vals[start:end] = values(_tile(pts, start, end, total))
-    n = rows[1] - rows[0]
-    if settings.samples == 1:
-        return vals.reshape(n, settings.width, 3)
-    with np.errstate(all="ignore"):
-        return vals.reshape(n, settings.width, settings.samples, 3).mean(axis=2, dtype=settings.dtype)
+    root = output_root(material, settings.output, settings.side)
+    return box_filter(evaluate_tiled(material, [root], settings, context, pts)[0], settings, rows)
 
 
 numpy_engine.thread_safe = True     # bands may run on several threads at once

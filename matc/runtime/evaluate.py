@@ -4,6 +4,8 @@ API (stable; ``matc bake``, ``matc preview`` and ``matc bench`` build on it)::
 
     evaluate(material, output="color", side="front", *, points, context,
              dtype=np.float32) -> np.ndarray            # shape (N, 3), dtype
+    evaluate_roots(material, roots, *, points, context, dtype) -> [np.ndarray]
+                                                        # several fragments, one walk
     plane_points(width, height, *, context, samples=1, rows=None,
                  side="front", dtype=np.float32) -> dict  # points of a bake plane
     check_context(material, output, side, context, points=None) -> list[Diagnostic]
@@ -195,12 +197,13 @@ _ENV_READERS = (Light, Reflection, Transparency)
 
 
 def check_context(material: Material, output: str, side: str, context: BakeContext,
-                  points: Optional[Mapping] = None) -> list[Diagnostic]:
-    """What the context lacks for this output side: every layer, bitmap and
-    bitmap layer it reads that is not there (E700), unreadable images (E703)."""
+                  points: Optional[Mapping] = None, root: Optional[int] = None) -> list[Diagnostic]:
+    """What the context lacks for this output side (or for fragment ``root``):
+    every layer, bitmap and bitmap layer it reads that is not there (E700),
+    unreadable images (E703)."""
     diags: list[Diagnostic] = []
     try:
-        root = output_root(material, output, side)
+        root = output_root(material, output, side) if root is None else root
         order = needed(material, root, context)
     except MatcError as e:
         return list(e.diagnostics)
@@ -435,18 +438,34 @@ def evaluate(material: Material, output: str = "color", side: str = "front", *, 
     """The value of ``material``'s ``output`` on ``side`` at every point: an
     (N, 3) array of ``dtype``.  Raises MatcError (E700 missing layer/bitmap,
     E701 no such output or side, E703 unreadable image)."""
+    return evaluate_roots(material, [output_root(material, output, side)], points=points, context=context,
+                          dtype=dtype)[0]
+
+
+def evaluate_roots(material: Material, roots, *, points: Mapping, context: Optional[BakeContext] = None,
+                   dtype=np.float32) -> list:
+    """The values of fragments ``roots`` at every point, one (N, 3) array each,
+    from ONE walk of the graph: a fragment that several roots need is computed
+    once (a texture set's maps share their subgraphs this way)."""
     context = context or BakeContext()
     dt = np.dtype(dtype)
     if dt not in (np.dtype(np.float32), np.dtype(np.float64)):
         raise MatcError([diag("E901", f"precision must be float32 or float64, not {dt}")])
     n = len(np.atleast_1d(points["u"]))
-    root = output_root(material, output, side)
-    order = needed(material, root, context)
+    roots = list(roots)
+    order: list[int] = []
+    seen: set = set()
+    for root in roots:          # each list has inputs first, so their union does too
+        for fid in needed(material, root, context):
+            if fid not in seen:
+                seen.add(fid)
+                order.append(fid)
     users: dict[int, int] = {}
     frags = material.fragments
     for fid in order:
         for r in reads(frags[fid], fid, context):
             users[r] = users.get(r, 0) + 1
+    kept = set(roots)
     ev = _Evaluator(material, points, context, dt)
     consts = constant_values(material)
     vals: dict[int, tuple] = {}
@@ -457,12 +476,15 @@ def evaluate(material: Material, output: str = "color", side: str = "front", *, 
             vals[fid] = ev.cvec(consts[fid]) if fid in consts else ev.fragment(fid, frag, vals)
             for r in reads(frag, fid, context):     # free what nobody reads any more
                 users[r] -= 1
-                if users[r] == 0 and r != root:
+                if users[r] == 0 and r not in kept:
                     del vals[r]
-        out = np.empty((n, 3), dtype=dt)
-        for i, c in enumerate(vals[root]):
-            out[:, i] = c
-    return out
+        outs = []
+        for root in roots:
+            out = np.empty((n, 3), dtype=dt)
+            for i, c in enumerate(vals[root]):
+                out[:, i] = c
+            outs.append(out)
+    return outs
 
 
 # --------------------------------------------------------------------------- bake plane
@@ -508,6 +530,13 @@ def plane_points(width: int, height: int, *, context: Optional[BakeContext] = No
     nr = y1 - y0
     u = np.broadcast_to(xs[None, :, None, :], (nr, width, k, k)).reshape(-1).astype(dt)
     v = np.broadcast_to(1.0 - ys[:, None, :, None], (nr, width, k, k)).reshape(-1).astype(dt)
+    return surface_points(u, v, context=context, side=side, dtype=dt)
+
+
+def surface_points(u: np.ndarray, v: np.ndarray, *, context: BakeContext, side: str = "front",
+                   dtype=np.float32) -> dict:
+    """The bake plane's points at coordinates ``u``, ``v`` (arrays of ``dtype``)."""
+    dt = np.dtype(dtype)
     normal, eye, view = bake_directions(context, side)
     zero = dt.type(0.0)
     return {"u": u, "v": v, "position": (u, v, zero),

@@ -1,0 +1,270 @@
+"""Baking a texture set: every map of a matc.runtime.maps.SetPlan from one
+evaluation per band, to files (each through matc.system.atomic) or arrays.
+
+A band evaluates the plan's roots at the pixels' samples in one walk of the
+set's material (shared subgraphs once), box-filters each, and, for a normal
+map, evaluates the displacement at the corners of the pixels' samples: the
+normal is the pixel's mean slope (central differences at +-1/2 sample, see
+:func:`normal_from_corners`).  The numpy evaluator bakes sets (the GL engine
+bakes one output per shader).
+
+Files: a set is written whole or not at all: every map goes to its own
+temporary file and none is renamed over its target until all of them are
+complete; a failure (an unwritable directory, a signal) removes them all and
+leaves the earlier files as they were.  A height map is held in memory
+(4 bytes a pixel) until its range is known (normalised or recorded), then
+written.
+"""
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import time
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import numpy as np
+
+from matc.diagnostics import MatcError, diag
+from matc.runtime.bake import (BAND_POINTS, BakeSettings, StartedEngine, _Behind, _Writer, bake_bands, box_filter,
+                               evaluate_tiled, file_kind, metadata)
+from matc.runtime.evaluate import plane_points, sample_offsets, surface_points
+from matc.runtime.maps import MapOptions, SetPlan
+from matc.runtime.texture_set import TextureSet, WrittenMap
+from matc.system.atomic import atomic_path
+
+ENGINE = "numpy"
+#: Why the set is baked by numpy, for the files' matc:engine and --format json.
+ENGINE_NOTE = "numpy (a texture set is one evaluation of every map; gl bakes one output per shader)"
+
+
+# --------------------------------------------------------------------------- one band
+
+
+def corner_points(settings: BakeSettings, rows: tuple, context) -> tuple:
+    """The plane's points at the corners of the sample grid of pixel rows
+    ``rows``: (k*rows + 1) x (k*width + 1) of them, row by row from the top,
+    with k x k samples a pixel; and that grid's shape."""
+    k = len(sample_offsets(settings.samples))
+    nx, ny = k * settings.width, k * settings.height
+    xs = np.arange(nx + 1, dtype=np.float64) / nx
+    ys = np.arange(k * rows[0], k * rows[1] + 1, dtype=np.float64) / ny
+    shape = (len(ys), len(xs))
+    u = np.broadcast_to(xs[None, :], shape).reshape(-1).astype(settings.dtype)
+    v = np.broadcast_to(1.0 - ys[:, None], shape).reshape(-1).astype(settings.dtype)
+    return surface_points(u, v, context=context, side=settings.side, dtype=settings.dtype), shape
+
+
+def height_of(rgb: np.ndarray) -> np.ndarray:
+    """A displacement colour's height, (R + G + B) / 3, as matc.runtime.bake's displacement bakes it."""
+    dt = rgb.dtype.type
+    with np.errstate(all="ignore"):
+        return (rgb[..., 0] + rgb[..., 1] + rgb[..., 2]) / dt(3.0)
+
+
+def normal_from_corners(h: np.ndarray, settings: BakeSettings, options: MapOptions) -> np.ndarray:
+    """The encoded tangent-space normals (rows, width, 3) of heights ``h`` at
+    the sample grid's corners (k*rows + 1, k*width + 1).  Each sample cell's
+    slope is the central difference across it, its corners averaged per side
+    (dh/du = (right - left) / cell width; v grows upwards, rows downwards); a
+    pixel's slope is the mean over its k x k cells.  n = normalise(-s dh/du,
+    -s dh/dv, 1) (Y negated for directx), written as n * 0.5 + 0.5."""
+    k = len(sample_offsets(settings.samples))
+    h = h.astype(np.float64)
+    du, dv = 1.0 / (k * settings.width), 1.0 / (k * settings.height)
+    with np.errstate(all="ignore"):
+        left, right = h[:, :-1], h[:, 1:]
+        dhdu = ((right[:-1] + right[1:]) - (left[:-1] + left[1:])) / (2.0 * du)
+        top, bottom = h[:-1], h[1:]
+        dhdv = ((top[:, :-1] + top[:, 1:]) - (bottom[:, :-1] + bottom[:, 1:])) / (2.0 * dv)
+        rows, width = dhdu.shape[0] // k, settings.width
+        gu = dhdu.reshape(rows, k, width, k).mean(axis=(1, 3))
+        gv = dhdv.reshape(rows, k, width, k).mean(axis=(1, 3))
+        s = options.normal_strength
+        x, y, z = -s * gu, -s * gv, np.ones_like(gu)
+        if options.normal_convention == "directx":
+            y = -y
+        length = np.sqrt(x * x + y * y + z * z)
+        n = np.stack([x / length, y / length, z / length], axis=-1)
+        return (n * 0.5 + 0.5).astype(settings.dtype)
+
+
+def set_band(plan: SetPlan, settings: BakeSettings, options: MapOptions, rows: tuple) -> dict:
+    """Every map's pixels of rows ``rows``: name -> (rows, width, channels);
+    heights absolute (normalised when the whole range is known)."""
+    ctx = plan.context
+    roots = plan.roots
+    got: dict = {}
+    if roots:
+        pts = plane_points(settings.width, settings.height, context=ctx, samples=settings.samples, rows=rows,
+                           side=settings.side, dtype=settings.dtype)
+        vals = evaluate_tiled(plan.material, roots, settings, ctx, pts)
+        got = {root: box_filter(v, settings, rows) for root, v in zip(roots, vals)}
+    slopes = None
+    if plan.slope_root is not None:
+        pts, shape = corner_points(settings, rows, ctx)
+        h = height_of(evaluate_tiled(plan.material, [plan.slope_root], settings, ctx, pts)[0]).reshape(shape)
+        slopes = normal_from_corners(h, settings, options)
+    out = {}
+    for m in plan.maps:
+        if m.kind == "normal":
+            out[m.name] = slopes
+        elif m.kind == "height":
+            out[m.name] = height_of(got[m.root])[..., None]
+        else:
+            out[m.name] = got[m.root]
+    return out
+
+
+def set_bands(plan: SetPlan, settings: BakeSettings, options: MapOptions, *, threads: Optional[int] = None):
+    """(first row, end row, {map: pixels}) top to bottom, bands on threads as bake_bands runs them."""
+    def band(rows):
+        return set_band(plan, settings, options, rows)
+    # bake_bands hands an engine's band through unchanged for a colour bake: here a dict of maps
+    started = StartedEngine(ENGINE, ENGINE_NOTE, band, True, BAND_POINTS // (2 if plan.slope_root is not None
+                                                                            else 1), [])
+    return bake_bands(plan.material, dataclasses.replace(settings, output="color"), plan.context,
+                      threads=threads, started=started)
+
+
+# --------------------------------------------------------------------------- heights
+
+
+def height_range(h: np.ndarray) -> tuple:
+    """(min, max) of the finite heights; (0, 0) when there is none."""
+    finite = h[np.isfinite(h)]
+    return (float(finite.min()), float(finite.max())) if finite.size else (0.0, 0.0)
+
+
+def normalized(h: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """Heights mapped from [lo, hi] to [0, 1] (a constant height: 0)."""
+    with np.errstate(all="ignore"):
+        if hi > lo:
+            return ((h.astype(np.float64) - lo) / (hi - lo)).astype(h.dtype)
+        return np.where(np.isfinite(h), 0.0, h).astype(h.dtype)
+
+
+def height_metadata(lo: float, hi: float, options: MapOptions) -> dict:
+    """What a height file records: its range and whether it is normalised."""
+    return {"matc:height_range": options.height_range, "matc:height_min": repr(lo), "matc:height_max": repr(hi)}
+
+
+def normal_metadata(options: MapOptions) -> dict:
+    return {"matc:normal_convention": options.normal_convention,
+            "matc:normal_strength": repr(float(options.normal_strength))}
+
+
+# --------------------------------------------------------------------------- writing
+
+
+@dataclass(frozen=True)
+class MapEncoding:
+    """How one map's file is encoded, as the image writer reads it from a
+    settings object: ``format`` (EXR pixel type), ``channels`` and ``output``,
+    which bake's writer takes as the colour/data switch ("displacement":
+    linear, anything else: sRGB in 8-bit files).  The seam for the image
+    formats' writer: ``role`` ("color"/"data") and ``bits`` are what it should
+    take instead."""
+    format: str
+    channels: tuple
+    role: str
+    bits: int = 8
+
+    @property
+    def output(self) -> str:
+        return "displacement" if self.role == "data" else "color"
+
+
+def _open(stack: contextlib.ExitStack, path: str, enc: MapEncoding, settings: BakeSettings, meta: dict):
+    tmp = stack.enter_context(atomic_path(path))
+    return _Writer(tmp, path, file_kind(path), enc, settings.width, settings.height, meta)
+
+
+@dataclass
+class _Sink:
+    """Where one map's bands go: a writer (streaming, or at the end for a
+    normalised height) or an array."""
+    encoding: MapEncoding
+    meta: dict
+    writer: Optional[object] = None         # _Behind, streaming
+    whole: Optional[np.ndarray] = None      # the map held until the end
+
+
+def bake_set(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: Optional[dict] = None, *,
+             material_name: str, source_sha256: Optional[str] = None,
+             progress: Optional[Callable[[int, int], None]] = None) -> tuple:
+    """Bake ``plan`` to ``paths`` (map -> file) or, with ``paths`` None, to
+    arrays: (TextureSet or None, {map: array} or None, seconds)."""
+    t0 = time.perf_counter()
+    W, H = settings.width, settings.height
+    base = metadata(plan.material, settings, plan.context, source_sha256, ENGINE_NOTE)
+    base["matc:material"] = material_name
+    sinks: dict = {}
+    for m in plan.maps:
+        extra = {"matc:map": m.name, "matc:role": m.role}
+        if m.kind == "normal":
+            extra.update(normal_metadata(options))
+        sinks[m.name] = _Sink(MapEncoding(settings.format, m.channels, m.role), {**base, **extra})
+        if paths is None or m.name in _heights(plan):      # a height's range is known at the end
+            sinks[m.name].whole = np.empty((H, W, len(m.channels)), dtype=settings.dtype)
+    if paths is not None:
+        import OpenImageIO  # noqa: F401  (imported before a signal can interrupt its import; see bake_to_file)
+    with contextlib.ExitStack() as stack:
+        behind = []
+        try:
+            for name, sink in sinks.items():
+                if paths is not None and sink.whole is None:
+                    sink.writer = _Behind(_open(stack, paths[name], sink.encoding, settings, sink.meta))
+                    behind.append(sink.writer)
+            for y0, y1, band in set_bands(plan, settings, options):
+                for name, sink in sinks.items():
+                    if sink.whole is not None:
+                        sink.whole[y0:y1] = band[name]
+                    else:
+                        sink.writer.write(y0, y1, band[name])
+                if progress is not None:
+                    progress(y1, H)
+            for b in behind:
+                b.finish()
+        except BaseException:
+            for b in behind:
+                b.abandon()
+                b.writer.out.close()        # the files are discarded; their own errors do not matter
+            raise
+        for b in behind:
+            b.writer.close()
+        for name in _heights(plan):
+            sink = sinks[name]
+            lo, hi = height_range(sink.whole)
+            if options.height_range == "normalized":
+                sink.whole[...] = normalized(sink.whole, lo, hi)
+            sink.meta.update(height_metadata(lo, hi, options))
+        if paths is None:
+            return None, {n: s.whole for n, s in sinks.items()}, time.perf_counter() - t0
+        for name, sink in sinks.items():
+            if sink.writer is None:         # held to the end: written now, still before any rename
+                w = _open(stack, paths[name], sink.encoding, settings, sink.meta)
+                w.write(0, H, sink.whole)
+                w.close()
+        written = tuple(WrittenMap(material_name, m.name, paths[m.name], m.role, W, H, m.channels,
+                                   {k: v for k, v in sinks[m.name].meta.items() if k.startswith("matc:")
+                                    and k not in ("matc:settings", "matc:source_sha256", "matc:version")})
+                        for m in plan.maps)
+        # leaving the stack renames every temporary file over its target
+    return TextureSet(material_name, written), None, time.perf_counter() - t0
+
+
+def _heights(plan: SetPlan) -> list:
+    return [m.name for m in plan.maps if m.kind == "height" and m.name == "height"]
+
+
+def check_paths(paths: dict) -> None:
+    """E901 for a map whose file's extension matc does not write."""
+    for path in paths.values():
+        file_kind(path)
+
+
+def refuse_gl(engine: str) -> None:
+    if engine not in ("auto", ENGINE):
+        raise MatcError([diag("E901", f"a texture set (--map) bakes on the numpy engine, which evaluates every "
+                                      f"map at once; --engine {engine} bakes one --label at a time")])

@@ -1,0 +1,243 @@
+"""The maps of a texture set, defined once (matc-bake(1), MAPS), and the plan
+that evaluates them all in one walk of the graph.
+
+A set is planned as ONE material: the original fragments, plus, for each
+*variant* of the lighting a map asks for, copies of just the fragments whose
+value depends on the lighting (those that read light, volume, reflection or
+transparency, directly or through others), with the lighting fragments
+themselves replaced by constant colours.  Every other fragment (the noise,
+the ramps, the uv) exists once and is computed once per band for every map
+that needs it; ``evaluate_roots`` takes the maps' roots in one walk.
+
+    color       the "color" output, lit by the bake context (as a --label bake)
+    albedo      the "color" output with light and volume 1 and reflection and
+                transparency 0: the surface's own colour, what an engine
+                multiplies with its lighting
+    reflection  the "color" output's weight of reflection: (light 0,
+                reflection 1) minus (light 0, reflection 0), per channel
+    height      the "displacement" output, one channel, normalised to [0, 1]
+    normal      tangent-space normal from the displacement's slope
+    LABEL       any other output label, as a --label bake
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Optional
+
+from matc.diagnostics import MatcError, diag
+from matc.ir.fragments import (Alternative, Blender, BlendType, Color, Light, Material, Matrix, Reflection,
+                               Transparency, Volume, relink)
+from matc.ir.printer import describe
+from matc.runtime.context import BakeContext
+from matc.semantics.table import read_links
+
+#: The maps matc defines beyond the material's own output labels.
+DEFINED_MAPS = ("color", "albedo", "normal", "height", "reflection")
+NORMAL_CONVENTIONS = ("opengl", "directx")
+HEIGHT_RANGES = ("normalized", "absolute")
+
+_LIGHTING = (Light, Volume, Reflection, Transparency)
+_ONE, _ZERO = (1.0, 1.0, 1.0), (0.0, 0.0, 0.0)
+#: What each lighting fragment is replaced by, per variant of the lighting.
+VARIANTS = {
+    "albedo": {Light: _ONE, Volume: _ONE, Reflection: _ZERO, Transparency: _ZERO},
+    "reflection_on": {Light: _ZERO, Volume: _ZERO, Reflection: _ONE, Transparency: _ZERO},
+    "reflection_off": {Light: _ZERO, Volume: _ZERO, Reflection: _ZERO, Transparency: _ZERO},
+}
+
+
+@dataclass(frozen=True)
+class MapOptions:
+    """How the data maps are made (matc-bake(1): --normal-strength,
+    --normal-convention, --height-range)."""
+    normal_strength: float = 1.0
+    normal_convention: str = "opengl"       # +Y up (Blender, Unity, Godot, glTF); "directx": -Y (Unreal)
+    height_range: str = "normalized"        # or "absolute": the displacement's own values
+
+    def problems(self) -> list[str]:
+        bad = []
+        if self.normal_convention not in NORMAL_CONVENTIONS:
+            bad.append(f"normal convention must be opengl or directx, not '{self.normal_convention}'")
+        if self.height_range not in HEIGHT_RANGES:
+            bad.append(f"height range must be normalized or absolute, not '{self.height_range}'")
+        s = self.normal_strength
+        if not (s == s and abs(s) < float("inf")):
+            bad.append(f"normal strength must be a finite number, not {s}")
+        return bad
+
+
+@dataclass(frozen=True)
+class PlannedMap:
+    """One map of a set: which fragment of the set's material it reads and
+    how that becomes the file's channels."""
+    name: str
+    kind: str           # "rgb": the root's colour; "height": its one channel; "normal": its slope
+    root: int           # fragment id in SetPlan.material
+    role: str           # "color" (sRGB in 8/16-bit files) or "data" (linear everywhere)
+    channels: tuple
+
+
+@dataclass(frozen=True)
+class SetPlan:
+    material: Material          # the original fragments plus the variants' copies
+    context: BakeContext        # the bake context, with the copied alternatives' choices
+    maps: tuple                 # PlannedMap, in the order asked for
+    warnings: tuple = ()        # diagnostics (W710: albedo of a material that is not separable)
+
+    @property
+    def roots(self) -> list:
+        """The fragments a band evaluates at the pixels' samples (each once)."""
+        return list(dict.fromkeys(m.root for m in self.maps if m.kind != "normal"))
+
+    @property
+    def slope_root(self) -> Optional[int]:
+        """The displacement a normal map differentiates (at the pixels' corners)."""
+        return next((m.root for m in self.maps if m.kind == "normal"), None)
+
+
+def unknown_map_error(name: str, material: Material) -> MatcError:
+    labels = sorted({o.label for _, o in material.outputs()} - set(DEFINED_MAPS))
+    known = ", ".join([*DEFINED_MAPS, *labels])
+    return MatcError([diag("E901", f"no map '{name}' for material '{material.name}' (known maps: {known})")])
+
+
+def _root(material: Material, label: str, side: str, map_name: str) -> int:
+    from matc.runtime.evaluate import output_root
+    try:
+        return output_root(material, label, side)
+    except MatcError as e:
+        if map_name == label:
+            raise
+        first = e.diagnostics[0]
+        raise MatcError([dataclasses.replace(first, message=f"map '{map_name}' needs the '{label}' output: "
+                                                            f"{first.message}")]) from None
+
+
+def _needed(material: Material, root: int, context: BakeContext) -> list:
+    from matc.runtime.evaluate import needed
+    return needed(material, root, context)
+
+
+def _lit(material: Material, order: list, context: BakeContext) -> set:
+    """The fragments of ``order`` (inputs first) whose value depends on the lighting."""
+    lit: set = set()
+    for fid in order:
+        frag = material.fragments[fid]
+        if isinstance(frag, _LIGHTING) or any(r in lit for r in read_links(frag, fid, context)):
+            lit.add(fid)
+    return lit
+
+
+def _affine_in_lighting(frag, fid, lit: set, context) -> bool:
+    """Whether ``frag`` is an affine function of its lit inputs (given the
+    others), so that a colour built of such steps is a sum of terms
+    ``factor x lighting`` plus a part without lighting."""
+    if isinstance(frag, (Matrix, Alternative)):
+        return True
+    if isinstance(frag, Blender):
+        a, b, c = (getattr(frag, n) in lit for n in ("data_a", "data_b", "control"))
+        if frag.type in (BlendType.ADD, BlendType.SUBTRACT):
+            return True
+        if frag.type == BlendType.MULTIPLY:
+            return not (a and b)
+        if frag.type == BlendType.DIVIDE:
+            return not b
+        return not c        # fade: affine in a and b for a fixed control
+    return False
+
+
+def not_separable(material: Material, root: int, context: BakeContext) -> list:
+    """W710 for each fragment through which the lighting reaches ``root``
+    other than as a sum of products with it (a ramp over light(), light x light)."""
+    order = _needed(material, root, context)
+    lit = _lit(material, order, context)
+    out = []
+    for fid in order:
+        frag = material.fragments[fid]
+        if fid in lit and not isinstance(frag, _LIGHTING) \
+                and any(r in lit for r in read_links(frag, fid, context)) \
+                and not _affine_in_lighting(frag, fid, lit, context):
+            out.append(diag("W710", f"albedo of material '{material.name}': {describe(fid, frag, material.ids_written)}"
+                                    f" is not a sum of products with the lighting, so the colour does not "
+                                    f"separate into albedo x light; the albedo map is its value with light 1 "
+                                    f"and reflection 0", frag.span))
+    return out
+
+
+class _Builder:
+    """The set's material, grown one lighting variant at a time."""
+
+    def __init__(self, material: Material, context: BakeContext):
+        self.material = material
+        self.fragments = dict(material.fragments)
+        self.choices: dict = {}
+        self.next_id = max(self.fragments, default=-1) + 1
+        self.context = context
+
+    def add(self, frag) -> int:
+        fid = self.next_id
+        self.next_id += 1
+        self.fragments[fid] = frag
+        return fid
+
+    def variant(self, root: int, constants: dict) -> int:
+        """The copy of ``root`` with the lighting fragments replaced by
+        ``constants``; only what depends on the lighting is copied."""
+        order = _needed(self.material, root, self.context)
+        lit = _lit(self.material, order, self.context)
+        if root not in lit:
+            return root
+        copies: dict = {}
+        for fid in order:
+            if fid not in lit:
+                continue
+            frag = self.material.fragments[fid]
+            if isinstance(frag, _LIGHTING):
+                r, g, b = constants[type(frag)]
+                new = Color(red=r, green=g, blue=b, span=frag.span, name=frag.name)
+            else:
+                new = relink(frag, copies)
+                if isinstance(frag, Alternative):       # the copy takes the original's path
+                    self.choices[self.next_id] = self.context.choice(fid, frag.name)
+            copies[fid] = self.add(new)
+        return copies[root]
+
+    def plan(self, maps: tuple, warnings: list) -> SetPlan:
+        ctx = self.context
+        if self.choices:
+            ctx = ctx.replace(alternatives={**ctx.alternatives, **self.choices})
+        return SetPlan(self.material.with_fragments(self.fragments), ctx, maps, tuple(warnings))
+
+
+def plan_set(material: Material, names, side: str, context: BakeContext) -> SetPlan:
+    """The plan of maps ``names`` of ``material`` (MatcError: E901 for an
+    unknown map, E701 for a map whose output the material lacks)."""
+    labels = {o.label for _, o in material.outputs()}
+    build = _Builder(material, context)
+    maps, warnings = [], []
+    for name in dict.fromkeys(names):       # a map asked for twice is written once
+        if name in ("color", "albedo", "reflection"):
+            color = _root(material, "color", side, name)
+            if name == "color":
+                maps.append(PlannedMap(name, "rgb", color, "color", ("R", "G", "B")))
+            elif name == "albedo":
+                warnings.extend(not_separable(material, color, context))
+                maps.append(PlannedMap(name, "rgb", build.variant(color, VARIANTS["albedo"]), "color",
+                                       ("R", "G", "B")))
+            else:
+                on = build.variant(color, VARIANTS["reflection_on"])
+                off = build.variant(color, VARIANTS["reflection_off"])
+                weight = on if on == off else build.add(Blender(type=BlendType.SUBTRACT, data_a=on, data_b=off))
+                maps.append(PlannedMap(name, "rgb", weight, "data", ("R", "G", "B")))
+        elif name in ("height", "normal"):
+            disp = _root(material, "displacement", side, name)
+            maps.append(PlannedMap(name, "height", disp, "data", ("Y",)) if name == "height"
+                        else PlannedMap(name, "normal", disp, "data", ("R", "G", "B")))
+        elif name in labels:
+            root = _root(material, name, side, name)
+            maps.append(PlannedMap(name, "height", root, "data", ("Y",)) if name == "displacement"
+                        else PlannedMap(name, "rgb", root, "color", ("R", "G", "B")))
+        else:
+            raise unknown_map_error(name, material)
+    return build.plan(tuple(maps), warnings)

@@ -1,0 +1,171 @@
+"""``matc bake --map``: texture sets of one or more materials of a file, from
+a source to files named by a pattern (or to arrays).  The library call is
+:func:`bake_set` (matc.bake_set); nothing here prints or exits.
+
+Everything that can be refused is refused before the first pixel: unknown
+maps, maps whose output a material lacks, a pattern that writes two maps to
+one file, a file that is one of the inputs, an output directory that does not
+exist.  Materials are then baked in order, each set whole or not at all
+(matc.runtime.bake_set)."""
+from __future__ import annotations
+
+import os
+import re
+import string
+from dataclasses import dataclass, field
+from typing import Callable, Optional, Sequence
+
+from matc.compiler import compile_paths
+from matc.diagnostics import MatcError, Outcome, diag
+from matc.display import display
+from matc.runtime.render import ContextOptions, _scene, _sha256, build_context, vml_bitmaps
+from matc.system.atomic import guard_outputs, write_error
+from matc.system.inputs import source_path
+
+PATTERN_FIELDS = ("material", "map")
+
+
+@dataclass
+class BakedSet(Outcome):
+    diagnostics: list = field(default_factory=list)
+    sets: tuple = ()                    # matc.runtime.texture_set.TextureSet per material, when written
+    pixels: dict = field(default_factory=dict)      # material -> {map: (H, W, C) array}, baked to memory
+    engine: str = ""                    # what baked them (with why)
+    imports: tuple = ()
+
+
+def file_name_part(name: str) -> str:
+    """A material name as it goes into a file name: characters other than
+    letters, digits, '.', '-' and '_' become '_', and a name of dots '_'."""
+    safe = re.sub(r"[^A-Za-z0-9._-]", "_", name) or "_"
+    return "_" if set(safe) == {"."} else safe
+
+
+def pattern_fields(pattern: str) -> set:
+    """The fields ``pattern`` uses; E901 for any but {material} and {map}."""
+    used = set()
+    try:
+        parts = list(string.Formatter().parse(pattern))
+    except ValueError as e:
+        raise MatcError([diag("E901", f"output pattern '{display(pattern)}': {e} (write {{{{ and }}}} for "
+                                      f"braces)")]) from None
+    for _, name, spec, conv in parts:
+        if name is None:
+            continue
+        if name not in PATTERN_FIELDS or spec or conv:
+            raise MatcError([diag("E901", f"output pattern '{display(pattern)}' has field {{{display(name)}}}; "
+                                          f"it may hold {{material}} and {{map}}")])
+        used.add(name)
+    return used
+
+
+def output_paths(pattern: str, materials: Sequence[str], maps: Sequence[str]) -> dict:
+    """(material, map) -> the file ``pattern`` names for it; E901 where two
+    maps would go to one file."""
+    used = pattern_fields(pattern)
+    if len(maps) > 1 and "map" not in used:
+        raise MatcError([diag("E901", f"{len(maps)} maps ({', '.join(maps)}) would all be written to "
+                                      f"'{display(pattern)}'; put {{map}} in -o (e.g. out/{{material}}_{{map}}.png)")])
+    if len(materials) > 1 and "material" not in used:
+        raise MatcError([diag("E901", f"{len(materials)} materials ({', '.join(materials)}) would all be written "
+                                      f"to '{display(pattern)}'; put {{material}} in -o or choose one with "
+                                      f"--material")])
+    out, where = {}, {}
+    for mat in materials:
+        for m in maps:
+            path = pattern.format(material=file_name_part(mat), map=m)
+            key = os.path.normcase(os.path.abspath(path))
+            if key in where:
+                a, b = where[key]
+                raise MatcError([diag("E901", f"-o '{display(pattern)}' writes map {b} of '{a}' and map {m} of "
+                                              f"'{mat}' to one file, {display(path)}")])
+            where[key] = (mat, m)
+            out[(mat, m)] = path
+    return out
+
+
+def _directories_exist(paths) -> None:
+    for path in paths:
+        parent = os.path.dirname(os.path.abspath(path))
+        if not os.path.isdir(parent):
+            raise write_error(path, f"its directory {display(parent)} does not exist")
+
+
+def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("color",),
+             materials: Optional[Sequence[str]] = None, settings=None, map_options=None,
+             context: Optional[ContextOptions] = None, normal: Optional[str] = None,
+             view: Optional[str] = None, input_format: Optional[str] = None,
+             progress: Optional[Callable[[str, int, int], None]] = None) -> BakedSet:
+    """Bake the texture set ``maps`` (matc-bake(1), MAPS) of ``source``'s
+    ``materials`` (None: every material) to the files ``pattern`` names
+    ({material}, {map}) or, when ``pattern`` is None, to ``BakedSet.pixels``.
+    ``settings`` is a matc.runtime.bake.BakeSettings (its output and
+    shrink_constant are not used), ``map_options`` a matc.runtime.maps.MapOptions."""
+    from matc.runtime import context as ctxmod
+    from matc.runtime.bake import BakeSettings, check_settings
+    from matc.runtime.bake_set import ENGINE_NOTE, bake_set as bake_plan, check_paths, refuse_gl
+    from matc.runtime.evaluate import check_context
+    from matc.runtime.maps import MapOptions, plan_set
+    settings = settings or BakeSettings()
+    map_options = map_options or MapOptions()
+    options = context or ContextOptions()
+    maps = list(dict.fromkeys(maps))
+    got = BakedSet(engine=ENGINE_NOTE)
+    try:
+        if not maps:
+            raise MatcError([diag("E901", "no map to bake")])
+        bad = map_options.problems()
+        if bad:
+            raise MatcError([diag("E901", m) for m in bad])
+        check_settings(settings)
+        refuse_gl(settings.engine)
+        sc = _scene(options)
+        res = compile_paths([source], kind=input_format, materials=list(materials) if materials else None,
+                            scene=sc)
+        got.diagnostics.extend(res.diagnostics)
+        got.imports = tuple(res.imports)
+        if res.program is None:
+            return got
+        mats = list(res.program.materials)
+        if not mats:
+            raise MatcError([diag("E901", f"{display(str(getattr(source, 'name', source)))} has no material "
+                                          f"to bake")])
+        if pattern is not None:
+            paths = output_paths(pattern, [m.name for m in mats], maps)
+            guard_outputs(list(paths.values()), [source_path(source), *options.files()])
+            check_paths(paths)
+            _directories_exist(paths.values())
+        ctx = build_context(sc, options, options.alternative, base_bitmaps=vml_bitmaps(source, input_format))
+        ch: dict = {}
+        if normal:
+            ch["normal"] = ctxmod.normalize(ctxmod.parse_numbers(normal, 3, "--normal"), "normal")
+        if view:
+            ch["view"] = ctxmod.normalize(ctxmod.parse_numbers(view, 3, "--view"), "view direction")
+        ctx = ctx.replace(**ch)
+        plans = []
+        for mat in mats:
+            plan = plan_set(mat, maps, settings.side, ctx)
+            missing = []
+            for root in plan.roots + ([plan.slope_root] if plan.slope_root is not None else []):
+                missing.extend(d for d in check_context(plan.material, "", settings.side, plan.context,
+                                                        root=root) if d not in missing)
+            if missing:
+                got.diagnostics.extend(missing)
+                return got
+            got.diagnostics.extend(plan.warnings)
+            plans.append((mat, plan))
+        sha = _sha256(source) if pattern is not None else None
+        written = []
+        for mat, plan in plans:
+            rows = (lambda done, total, name=mat.name: progress(name, done, total)) if progress else None
+            mine = {m: paths[(mat.name, m)] for m in maps} if pattern is not None else None
+            ts, pixels, _ = bake_plan(plan, settings, map_options, mine, material_name=mat.name,
+                                      source_sha256=sha, progress=rows)
+            if ts is not None:
+                written.append(ts)
+            else:
+                got.pixels[mat.name] = pixels
+        got.sets = tuple(written)
+    except MatcError as e:
+        got.diagnostics.extend(e.diagnostics)
+    return got
