@@ -1,0 +1,264 @@
+"""Texture sets: matc bake --map / matc.bake_set (matc-bake(1), TEXTURE SETS)."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import matc
+from matc.diagnostics import MatcError
+from matc.runtime.bake import BakeSettings
+from matc.runtime.maps import MapOptions
+
+ROOT = Path(__file__).resolve().parent.parent
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+
+
+def small(n=8, **kw):
+    return BakeSettings(width=n, height=n, **kw)
+
+
+def baked(text, maps, *, n=8, options=None, context=None, name="m.mat", **kw):
+    res = matc.bake_set(matc.Source(text, name), None, maps=maps, settings=small(n, **kw), map_options=options,
+                        context=context)
+    assert res.ok, res.diagnostics
+    return res
+
+
+NOISY = """material m {
+    uv  = geometry("map_u", "map_v", "")
+    n   = noise(perlin, uv * 4)
+    alb = ramp(n, channel: red, mode: smooth) {
+        0.0: rgb(0.1, 0.2, 0.3)
+        1.0: rgb(0.9, 0.6, 0.3)
+    }
+    output color(front: alb * light(direct_and_ambient, falloff: 0.2))
+    output displacement(front: n * 0.05)
+}
+"""
+
+LIGHTS = matc.ContextOptions(lights=["directional:1,0,1:0.3,0.5,0.7"], environment="uniform:0.1,0.2,0.05")
+
+
+def test_albedo_times_light_bakes_to_albedo():
+    res = baked(NOISY, ["albedo", "color"], context=LIGHTS)
+    px = res.pixels["m"]
+    ref = matc.bake_set(matc.Source(NOISY.replace(" * light(direct_and_ambient, falloff: 0.2)", ""), "a.mat"),
+                        None, maps=["color"], settings=small(), context=LIGHTS).pixels["m"]["color"]
+    assert np.array_equal(px["albedo"], ref)
+    assert not np.allclose(px["color"], px["albedo"])      # the lights of the context do show in color
+    assert res.diagnostics == []
+
+
+def test_albedo_drops_reflection_and_transparency_and_reflection_map_is_its_weight():
+    text = """material m {
+        a = rgb(0.2, 0.4, 0.6)
+        output color(front: a * light() + rgb(0.5, 0.25, 0.1) * reflection() + transparency() * 0.3)
+    }
+    """
+    px = baked(text, ["albedo", "reflection"], context=LIGHTS).pixels["m"]
+    assert np.allclose(px["albedo"], [0.2, 0.4, 0.6])
+    assert np.allclose(px["reflection"], [0.5, 0.25, 0.1])
+
+
+def test_color_map_is_the_label_bake():
+    px = baked(NOISY, ["color"], context=LIGHTS).pixels["m"]["color"]
+    single = matc.bake_texture(matc.Source(NOISY, "m.mat"), settings=small(engine="numpy"), context=LIGHTS).pixels
+    assert np.array_equal(px, single)
+
+
+def test_not_separable_albedo_is_a_warning_naming_the_fragment():
+    text = """material m {
+        toon = ramp(light(), channel: red, mode: square) {
+            0.0: rgb(0, 0, 0)
+            0.5: rgb(1, 1, 1)
+        }
+        output color(front: toon)
+    }
+    """
+    res = baked(text, ["albedo"])
+    assert [d.code for d in res.diagnostics] == ["W710"]
+    assert "ramp 'toon'" in res.diagnostics[0].message
+    assert res.exit_status() == 0
+
+
+def ramp_material(expr, scale):
+    return f"""material m {{
+        g = geometry("map_u", "map_v", "")
+        output color(front: rgb(1, 1, 1))
+        output displacement(front: rgb(1, 1, 1) * {expr} * {scale})
+    }}
+    """
+
+
+@pytest.mark.parametrize("convention, sign", [("opengl", 1.0), ("directx", -1.0)])
+def test_normal_of_a_linear_ramp_is_a_constant_tilt(convention, sign):
+    a = 0.5
+    # h = a * (u + 2v) / 3 from (u, v, 0) through rgb(1,1,1) * g: channels u, v, 0 -> (u + v + 0) / 3
+    text = ramp_material("g", a * 3)
+    opts = MapOptions(normal_strength=2.0, normal_convention=convention)
+    px = baked(text, ["normal"], options=opts, samples=4).pixels["m"]["normal"]
+    gu = gv = 2.0 * a                       # strength x dh/du (and dh/dv)
+    n = np.array([-gu, -gv * sign, 1.0]) / math.sqrt(gu * gu + gv * gv + 1.0)
+    assert np.allclose(px, n * 0.5 + 0.5, atol=1e-5)
+
+
+def test_normal_of_a_u_ramp_tilts_only_x():
+    px = baked(ramp_material("geometry(\"map_u\", \"map_u\", \"map_u\")", 0.25), ["normal"], n=16).pixels["m"]["normal"]
+    n = np.array([-0.25, 0.0, 1.0]) / math.sqrt(1 + 0.25 ** 2)
+    assert np.allclose(px, n * 0.5 + 0.5, atol=1e-5)
+
+
+def test_flat_material_gives_the_flat_normal():
+    px = baked(ramp_material("1", 0.3), ["normal"]).pixels["m"]["normal"]
+    assert np.array_equal(px, np.broadcast_to(np.float32([0.5, 0.5, 1.0]), px.shape))
+
+
+def test_normal_differentiates_the_evaluated_height_not_the_pixels():
+    # a ripple much finer than the image: quantised height would be noise, the slope is still exact
+    text = ramp_material('geometry("map_u", "map_u", "map_u")', 0.001)
+    px = baked(text, ["normal"], n=4).pixels["m"]["normal"]
+    assert np.allclose(px[..., 0], (-0.001 / math.sqrt(1 + 1e-6)) * 0.5 + 0.5, atol=1e-6)
+
+
+def read(path):
+    import OpenImageIO as oiio
+    inp = oiio.ImageInput.open(str(path))
+    spec = inp.spec()
+    px = np.asarray(inp.read_image(0, 0, 0, spec.nchannels, "float")).reshape(spec.height, spec.width, -1)
+    attrs = {a.name: a.value for a in spec.extra_attribs if a.name.startswith("matc:")}
+    inp.close()
+    return px, attrs
+
+
+@pytest.mark.parametrize("ext", ["png", "exr"])
+def test_height_is_normalised_with_its_range_recorded(tmp_path, ext):
+    text = ramp_material('geometry("map_u", "map_u", "map_u")', 0.2)
+    res = matc.bake_set(matc.Source(text, "m.mat"), str(tmp_path / f"{{map}}.{ext}"), maps=["height"],
+                        settings=small(8, format="float"))
+    assert res.ok, res.diagnostics
+    px, attrs = read(tmp_path / f"height.{ext}")
+    assert px.shape == (8, 8, 1)
+    assert px.min() == 0.0 and px.max() == 1.0
+    lo, hi = float(attrs["matc:height_min"]), float(attrs["matc:height_max"])
+    assert lo == pytest.approx(0.2 * 0.5 / 8, rel=1e-5) and hi == pytest.approx(0.2 * 7.5 / 8, rel=1e-5)
+    assert attrs["matc:height_range"] == "normalized" and attrs["matc:map"] == "height"
+    assert res.sets[0].get("height").metadata["matc:height_min"] == attrs["matc:height_min"]
+
+
+def test_absolute_height_keeps_the_values():
+    text = ramp_material('geometry("map_u", "map_u", "map_u")', 0.2)
+    px = baked(text, ["height"], options=MapOptions(height_range="absolute")).pixels["m"]["height"]
+    assert px[0, 0, 0] == pytest.approx(0.2 * 0.5 / 8, rel=1e-5)
+
+
+def test_maps_share_their_subgraphs(monkeypatch):
+    from matc.ir.fragments import Noise
+    from matc.runtime import evaluate as ev
+    calls = {}
+    real = ev._Evaluator.fragment
+
+    def counting(self, fid, frag, vals):
+        if isinstance(frag, Noise):
+            calls[len(self.points["u"])] = calls.get(len(self.points["u"]), 0) + 1
+        return real(self, fid, frag, vals)
+    monkeypatch.setattr(ev._Evaluator, "fragment", counting)
+    monkeypatch.setenv("MATC_BAKE_THREADS", "1")
+    baked(NOISY, ["albedo", "color", "height"])
+    assert calls == {64: 1}                 # one band, one noise for three maps
+    calls.clear()
+    baked(NOISY, ["albedo", "color", "height", "normal"])
+    assert calls == {64: 1, 81: 1}          # and once at the 9 x 9 corners for the normal
+
+
+def test_pattern_writes_every_material(tmp_path):
+    text = NOISY + "material second { output color(front: rgb(1, 0, 0)) }\n"
+    res = matc.bake_set(matc.Source(text, "two.mat"), str(tmp_path / "{material}_{map}.png"), maps=["albedo"],
+                        settings=small())
+    assert res.ok, res.diagnostics
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m_albedo.png", "second_albedo.png"]
+    assert [ts.material for ts in res.sets] == ["m", "second"]
+
+
+@pytest.mark.parametrize("pattern, maps, words", [
+    ("x.png", ["albedo", "color"], "put {map} in -o"),
+    ("{map}.png", ["albedo"], "put {material} in -o"),
+    ("{size}_{map}.png", ["albedo"], "{size}"),
+    ("{map!r}.png", ["albedo"], "{map}"),
+])
+def test_bad_patterns(tmp_path, pattern, maps, words):
+    text = NOISY + "material second { output color(front: rgb(1, 0, 0)) }\n"
+    res = matc.bake_set(matc.Source(text, "two.mat"), str(tmp_path / pattern), maps=maps, settings=small())
+    assert res.exit_status() == 2 and words in res.diagnostics[0].message
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_names_that_collide_after_cleaning(tmp_path):
+    text = """material a { output color(front: rgb(1, 0, 0)) }\n"""
+    res = matc.bake_set(matc.Source(text, "a.mat"), str(tmp_path / "{map}"), maps=["color", "albedo"],
+                        settings=small())
+    assert res.exit_status() == 2       # no extension: E901 before any work
+    from matc.runtime.render_set import output_paths
+    with pytest.raises(MatcError) as e:
+        output_paths("out/{material}.png", ["a b", "a_b"], ["color"])
+    assert "to one file" in e.value.diagnostics[0].message
+
+
+def test_a_failing_map_leaves_no_file_of_the_set(tmp_path):
+    (tmp_path / "m_normal.png").mkdir()     # a directory where one map goes
+    res = matc.bake_set(matc.Source(NOISY, "m.mat"), str(tmp_path / "{material}_{map}.png"),
+                        maps=["albedo", "normal", "height"], settings=small())
+    assert res.exit_status() == 2 and res.diagnostics[0].code == "E900"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m_normal.png"]
+
+
+def test_gl_engine_is_refused_for_a_set():
+    res = matc.bake_set(matc.Source(NOISY, "m.mat"), None, maps=["albedo"], settings=small(engine="gl"))
+    assert res.exit_status() == 2 and "numpy" in res.diagnostics[0].message
+
+
+def cli(*args, cwd):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.run([sys.executable, "-m", "matc", "bake", *args], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_cli_writes_the_set_and_reports_json(tmp_path):
+    (tmp_path / "m.mat").write_text(NOISY)
+    r = cli("m.mat", "--map", "albedo", "--map", "normal", "--map", "height", "--map", "color",
+            "-o", "out_{material}_{map}.png", "--size", "8", "-f", "json", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    got = json.loads(r.stdout)
+    assert got["format"] == "matc-bake-set" and "numpy" in got["engine"]
+    [one] = got["sets"]
+    assert [(m["map"], m["role"], m["path"]) for m in one["maps"]] == [
+        ("albedo", "color", "out_m_albedo.png"), ("normal", "data", "out_m_normal.png"),
+        ("height", "data", "out_m_height.png"), ("color", "color", "out_m_color.png")]
+    assert all((tmp_path / m["path"]).is_file() for m in one["maps"])
+
+
+@pytest.mark.parametrize("args, status, words", [
+    (["--map", "shiny", "-o", "{map}.png"], 2, "known maps: color, albedo, normal, height, reflection"),
+    (["--map", "normal", "-o", "{map}.png"], 1, "has no 'displacement' output"),
+    (["--map", "height", "--map", "albedo", "-o", "one.png"], 2, "put {map} in -o"),
+    (["--map", "albedo", "-o", "nowhere/{map}.png"], 2, "does not exist"),
+    (["--map", "albedo", "--label", "color", "-o", "{map}.png"], 2, "--label"),
+])
+def test_cli_bad_input(tmp_path, args, status, words):
+    (tmp_path / "flat.mat").write_text("material flat { output color(front: rgb(1, 0, 0)) }\n")
+    r = cli("flat.mat", "--size", "4", *args, cwd=tmp_path)
+    assert r.returncode == status, r.stderr
+    assert words in r.stderr and "Traceback" not in r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["flat.mat"]
+
+
+def test_old_format_spelling_is_still_the_pixel_type(tmp_path):
+    (tmp_path / "flat.mat").write_text("material flat { output color(front: rgb(1, 0, 0)) }\n")
+    r = cli("flat.mat", "--size", "4", "--format", "float", "-o", "x.exr", cwd=tmp_path)
+    assert r.returncode == 0 and "use --pixel-type" in r.stderr
