@@ -12,7 +12,7 @@ Files: a set is written whole or not at all: every map goes to its own
 temporary file and none is renamed over its target until all of them are
 complete; a failure (an unwritable directory, a signal) removes them all and
 leaves the earlier files as they were.  A height map is held in memory
-(4 bytes a pixel) until its range is known (normalised or recorded), then
+(4 bytes a pixel, 8 in float64) until its range is known (normalised or recorded), then
 written.
 """
 from __future__ import annotations
@@ -197,14 +197,15 @@ def bake_set(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: 
     arrays: (TextureSet or None, {map: array} or None, seconds)."""
     t0 = time.perf_counter()
     W, H = settings.width, settings.height
-    base = metadata(plan.material, settings, plan.context, source_sha256, ENGINE_NOTE)
-    base["matc:material"] = material_name
     sinks: dict = {}
     for m in plan.maps:
-        extra = {"matc:map": m.name, "matc:role": m.role}
+        # matc:settings names the map as a single bake names its label
+        meta = metadata(plan.material, dataclasses.replace(settings, output=m.name), plan.context, source_sha256,
+                        ENGINE_NOTE)
+        meta.update({"matc:map": m.name, "matc:role": m.role})
         if m.kind == "normal":
-            extra.update(normal_metadata(options))
-        sinks[m.name] = _Sink(MapEncoding(settings.format, m.channels, m.role), {**base, **extra})
+            meta.update(normal_metadata(options))
+        sinks[m.name] = _Sink(MapEncoding(settings.format, m.channels, m.role), meta)
         if paths is None or m.name in _heights(plan):      # a height's range is known at the end
             sinks[m.name].whole = np.empty((H, W, len(m.channels)), dtype=settings.dtype)
     if paths is not None:
