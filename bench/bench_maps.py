@@ -6,7 +6,8 @@ Bakes a noise + ramp + light material's four maps (albedo, normal, height,
 color) to PNGs once as one set (matc.bake_set: one evaluation per band) and
 once as four single-map sets, each in a child process of its own, so its
 peak memory (ru_maxrss) is its own; prints each time, the ratio (target
-<= 0.5x) and the peak memory.  Both sides use the numpy engine.
+<= 0.5x) and the peak memory, and the ratio of the same bakes to memory (no
+PNG encoding).  Both sides use the numpy engine.
 """
 from __future__ import annotations
 
@@ -63,6 +64,10 @@ def main(argv=None) -> int:
         pattern = str(Path(tmp) / "{material}_{map}.png")
         together = run(MAPS, args.size, args.samples, pattern)
         apart = [run((m,), args.size, args.samples, pattern) for m in MAPS]
+    # the same without files: what sharing the evaluation saves, the PNG encoding (the same work on
+    # both sides) left out
+    bare = run(MAPS, args.size, args.samples, None)["seconds"]
+    bare_apart = sum(run((m,), args.size, args.samples, None)["seconds"] for m in MAPS)
     separate = sum(r["seconds"] for r in apart)
     print(f"{args.size}x{args.size}, {args.samples} sample(s), maps {', '.join(MAPS)} (numpy engine)")
     print(f"  one set            {together['seconds']:8.2f} s   peak {together['maxrss_kib'] / 1024:7.1f} MiB")
@@ -70,6 +75,7 @@ def main(argv=None) -> int:
         print(f"  {m:<18} {r['seconds']:8.2f} s   peak {r['maxrss_kib'] / 1024:7.1f} MiB")
     print(f"  four separate      {separate:8.2f} s   peak {max(r['maxrss_kib'] for r in apart) / 1024:7.1f} MiB")
     print(f"  ratio set / separate: {together['seconds'] / separate:.2f}x (target <= 0.5x)")
+    print(f"  without files: set {bare:.2f} s, separate {bare_apart:.2f} s, ratio {bare / bare_apart:.2f}x")
     return 0
 
 

@@ -70,23 +70,28 @@ def normal_from_corners(h: np.ndarray, settings: BakeSettings, options: MapOptio
     pixel's slope is the mean over its k x k cells.  n = normalise(-s dh/du,
     -s dh/dv, 1) (Y negated for directx), written as n * 0.5 + 0.5."""
     k = len(sample_offsets(settings.samples))
-    h = h.astype(np.float64)
-    du, dv = 1.0 / (k * settings.width), 1.0 / (k * settings.height)
+    dt = np.dtype(settings.dtype)
+    du, dv = dt.type(1.0 / (k * settings.width)), dt.type(1.0 / (k * settings.height))
     with np.errstate(all="ignore"):
-        left, right = h[:, :-1], h[:, 1:]
-        dhdu = ((right[:-1] + right[1:]) - (left[:-1] + left[1:])) / (2.0 * du)
-        top, bottom = h[:-1], h[1:]
-        dhdv = ((top[:, :-1] + top[:, 1:]) - (bottom[:, :-1] + bottom[:, 1:])) / (2.0 * dv)
-        rows, width = dhdu.shape[0] // k, settings.width
-        gu = dhdu.reshape(rows, k, width, k).mean(axis=(1, 3))
-        gv = dhdv.reshape(rows, k, width, k).mean(axis=(1, 3))
-        s = options.normal_strength
-        x, y, z = -s * gu, -s * gv, np.ones_like(gu)
+        across = h[:-1] + h[1:]                 # each cell's left and right sides, summed down them
+        dhdu = (across[:, 1:] - across[:, :-1]) / (dt.type(2.0) * du)
+        down = h[:, :-1] + h[:, 1:]             # each cell's top and bottom sides
+        dhdv = (down[:-1] - down[1:]) / (dt.type(2.0) * dv)
+        if k > 1:
+            rows, width = dhdu.shape[0] // k, settings.width
+            dhdu = dhdu.reshape(rows, k, width, k).mean(axis=(1, 3), dtype=dt)
+            dhdv = dhdv.reshape(rows, k, width, k).mean(axis=(1, 3), dtype=dt)
+        s = dt.type(options.normal_strength)
+        x, y = -s * dhdu, -s * dhdv
         if options.normal_convention == "directx":
             y = -y
-        length = np.sqrt(x * x + y * y + z * z)
-        n = np.stack([x / length, y / length, z / length], axis=-1)
-        return (n * 0.5 + 0.5).astype(settings.dtype)
+        half = dt.type(0.5)
+        scale = half / np.sqrt(x * x + y * y + dt.type(1.0))      # n * 0.5, n = (x, y, 1) / |(x, y, 1)|
+        out = np.empty((*x.shape, 3), dtype=dt)
+        out[..., 0] = x * scale + half
+        out[..., 1] = y * scale + half
+        out[..., 2] = scale + half
+        return out
 
 
 def set_band(plan: SetPlan, settings: BakeSettings, options: MapOptions, rows: tuple) -> dict:
@@ -121,8 +126,7 @@ def set_bands(plan: SetPlan, settings: BakeSettings, options: MapOptions, *, thr
     def band(rows):
         return set_band(plan, settings, options, rows)
     # bake_bands hands an engine's band through unchanged for a colour bake: here a dict of maps
-    started = StartedEngine(ENGINE, ENGINE_NOTE, band, True, BAND_POINTS // (2 if plan.slope_root is not None
-                                                                            else 1), [])
+    started = StartedEngine(ENGINE, ENGINE_NOTE, band, True, BAND_POINTS, [])
     return bake_bands(plan.material, dataclasses.replace(settings, output="color"), plan.context,
                       threads=threads, started=started)
 
@@ -245,7 +249,9 @@ def bake_set(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: 
         for name, sink in sinks.items():
             if sink.writer is None:         # held to the end: written now, still before any rename
                 w = _open(stack, paths[name], sink.encoding, settings, sink.meta)
-                w.write(0, H, sink.whole)
+                step = max(1, BAND_POINTS // W)     # in bands, so the encoder's temporaries stay small
+                for y0 in range(0, H, step):
+                    w.write(y0, min(H, y0 + step), sink.whole[y0:y0 + step])
                 w.close()
         written = tuple(WrittenMap(material_name, m.name, paths[m.name], m.role, W, H, m.channels,
                                    {k: v for k, v in sinks[m.name].meta.items() if k.startswith("matc:")
