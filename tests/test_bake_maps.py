@@ -67,6 +67,33 @@ def test_albedo_drops_reflection_and_transparency_and_reflection_map_is_its_weig
     assert np.allclose(px["reflection"], [0.5, 0.25, 0.1])
 
 
+def test_reflection_of_a_colour_without_lighting_is_zero():
+    px = baked("material m { output color(front: rgb(0.3, 0.6, 0.9)) }\n", ["reflection", "albedo"]).pixels["m"]
+    assert np.array_equal(px["reflection"], np.zeros_like(px["reflection"]))
+    assert np.allclose(px["albedo"], [0.3, 0.6, 0.9])
+
+
+def test_albedo_follows_the_alternative_the_context_takes():
+    text = """material m {
+        output color(front: alternative(rgb(1, 0, 0) * light(), rgb(0, 0, 1) * light()))
+    }
+    """
+    px = baked(text, ["albedo"], context=matc.ContextOptions(alternative="b")).pixels["m"]["albedo"]
+    assert np.allclose(px, [0, 0, 1])
+
+
+def test_labels_are_maps():
+    text = """material m {
+        output color(front: rgb(1, 1, 1))
+        output displacement(front: rgb(0.3, 0.3, 0.3))
+        output gloss(front: rgb(0.25, 0.5, 0.75))
+    }
+    """
+    px = baked(text, ["gloss", "displacement"]).pixels["m"]
+    assert np.allclose(px["gloss"], [0.25, 0.5, 0.75])
+    assert px["displacement"].shape == (8, 8, 1) and np.allclose(px["displacement"], 0.3)   # absolute
+
+
 def test_color_map_is_the_label_bake():
     px = baked(NOISY, ["color"], context=LIGHTS).pixels["m"]["color"]
     single = matc.bake_texture(matc.Source(NOISY, "m.mat"), settings=small(engine="numpy"), context=LIGHTS).pixels

@@ -228,7 +228,9 @@ def plan_set(material: Material, names, side: str, context: BakeContext) -> SetP
             else:
                 on = build.variant(color, VARIANTS["reflection_on"])
                 off = build.variant(color, VARIANTS["reflection_off"])
-                weight = on if on == off else build.add(Blender(type=BlendType.SUBTRACT, data_a=on, data_b=off))
+                # a colour without lighting has no reflection in it: its weight is 0, not the colour
+                weight = build.add(Color(red=0.0, green=0.0, blue=0.0) if on == off else
+                                   Blender(type=BlendType.SUBTRACT, data_a=on, data_b=off))
                 maps.append(PlannedMap(name, "rgb", weight, "data", ("R", "G", "B")))
         elif name in ("height", "normal"):
             disp = _root(material, "displacement", side, name)
