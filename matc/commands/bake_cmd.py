@@ -55,7 +55,7 @@ class _Progress:
                    "another label.")
 @click.option("--map", "maps", multiple=True, metavar="MAP",
               help="A map of the texture set to write (repeatable): color, albedo, normal, height, "
-                   "reflection or an output label; all from one evaluation (matc-bake(1), MAPS).")
+                   "reflection or an output label; all from one evaluation (matc-bake(1), TEXTURE SETS).")
 @click.option("--normal-strength", type=FINITE, default=1.0, show_default=True,
               help="Scale of the slope in a normal map (1: the displacement in units of the plane).")
 @click.option("--normal-convention", type=click.Choice(["opengl", "directx"]), default="opengl",
