@@ -180,3 +180,16 @@ def test_bench_recommends_what_auto_chooses_at_the_target_size(tmp_path, board):
     rec = json.loads(r.stdout)["recommendation"]
     assert rec["target"] == "16-bit" and rec["samples"]["samples"] == 4 and rec["engine"] == "numpy"
     assert "too small" in rec["engine_why"]
+
+
+def test_a_texture_set_takes_the_most_any_of_its_maps_needs(tmp_path, board):
+    src = tmp_path / "fine.mat"
+    src.write_text(CHECKER.replace("output color(front: board)",
+                                   'output color(front: board)\n    output displacement(front: geometry("map_u", "", ""))'))
+    r = matc("bake", str(src), "--map", "albedo", "--map", "height", "-o", str(tmp_path / "{map}.png"),
+             "--size", "8", "--bitmap", f"4={board}")
+    assert r.returncode == 0, r.stderr
+    assert b"matc bake: fine: --samples auto: 4 " in r.stderr
+    for name in ("albedo", "height"):           # one count for the whole set, recorded in each file
+        rec = json.loads(_read(tmp_path / f"{name}.png")[1].get_string_attribute("matc:samples_auto"))
+        assert rec["samples"] == 4
