@@ -1,0 +1,151 @@
+"""Packages of a baked texture set that engines and DCC tools open as they
+are: a glTF 2.0 asset (:mod:`.gltf`) and a MaterialX document (:mod:`.mtlx`).
+
+Each writer is a pure function of a :class:`~matc.runtime.texture_set.TextureSet`
+and the package's own path (image references are relative to it) that
+returns the package's bytes; :func:`write_package` writes them atomically.
+What a package needs of the set, and what it cannot take, is checked twice
+by the same code: before the bake, on the maps the bake plans to write
+(:func:`package_problems`), so that a bad combination costs no pixels and
+leaves no file; and by the writer itself, on the maps that were written.
+"""
+from __future__ import annotations
+
+import os
+import urllib.parse
+from pathlib import Path
+from typing import Mapping
+
+from matc.diagnostics import MatcError, diag
+from matc.display import display_path, unsafe
+
+#: Which file names make which package.
+SUFFIXES = {"gltf": (".gltf", ".glb"), "mtlx": (".mtlx",)}
+OPTION = {"gltf": "--gltf", "mtlx": "--mtlx"}
+#: The maps each package is made of: base colour always; the normal (and, for
+#: MaterialX's displacement shader, the height) where the material displaces.
+#: glTF has no displacement.  An "emission" map, where a set has one, is used too.
+ALWAYS = ("albedo",)
+WHERE_DISPLACED = {"gltf": ("normal",), "mtlx": ("normal", "height")}
+#: glTF 2.0's core image formats (KTX2 needs an extension).
+GLTF_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+
+#: What a written map's metadata says about it (matc.runtime.texture_set.WrittenMap.metadata).
+NORMAL_CONVENTION = "matc:normal_convention"      # "opengl" (+Y) or "directx" (-Y)
+TILEABLE = "matc:tileable"                        # true when opposite edges meet
+HEIGHT_RANGE = "matc:height_range"                # (low, high) a normalised height was mapped from
+
+
+def needed_maps(kind: str, displaced: bool) -> tuple:
+    """The maps a ``kind`` package of a material is made of (``displaced``:
+    the material has a displacement output)."""
+    return ALWAYS + (WHERE_DISPLACED[kind] if displaced else ())
+
+
+def usage(message: str) -> MatcError:
+    return MatcError([diag("E901", message)])
+
+
+def package_kind_of(option: str) -> str:
+    return "gltf" if option == "--gltf" else "mtlx"
+
+
+def package_kind(option: str, path: str) -> str:
+    """"gltf", "glb" or "mtlx" for ``path`` given to ``option``; E901 for another suffix."""
+    kind = package_kind_of(option)
+    suffix = Path(path).suffix.lower()
+    if suffix not in SUFFIXES[kind]:
+        raise usage(f"{option} {display_path(path)}: the package must end in {' or '.join(SUFFIXES[kind])}")
+    return "glb" if suffix == ".glb" else kind
+
+
+def _same(a: str, b: str) -> bool:
+    return os.path.normcase(os.path.realpath(a)) == os.path.normcase(os.path.realpath(b))
+
+
+def map_problems(option: str, maps: Mapping[str, str], metadata: Mapping[str, Mapping] = {}) -> None:
+    """Refuse (E901) a set of ``maps`` (map name -> its file; ``metadata``: map
+    name -> what its file records) that the package ``option`` names cannot
+    be made of: no base colour, an image glTF cannot hold, a DirectX normal
+    map (glTF and MaterialX's normalmap both read +Y)."""
+    kind = package_kind_of(option)
+    if "albedo" not in maps:
+        raise usage(f"{option}: the package's base colour is the albedo map, and the bake writes none")
+    if kind == "gltf":
+        for name, written in maps.items():
+            if Path(written).suffix.lower() not in GLTF_IMAGE_SUFFIXES:
+                raise usage(f"--gltf: glTF 2.0 images are PNG or JPEG; the {name} map is "
+                            f"{display_path(written)} (bake it to .png)")
+    convention = str(metadata.get("normal", {}).get(NORMAL_CONVENTION, "opengl"))
+    if convention.lower() != "opengl":
+        raise usage(f"{option}: the package reads OpenGL (+Y) normal maps, and the normal map is {convention} "
+                    "(bake it with the opengl convention)")
+
+
+def package_problems(option: str, path: str, maps: Mapping[str, str], metadata: Mapping[str, Mapping] = {},
+                     inputs=()) -> None:
+    """Refuse (MatcError) a package at ``path`` made of ``maps`` before anything
+    is written: what :func:`map_problems` refuses, a wrong suffix (E901), a
+    path that names an input or one of the maps (E900; by name, so before any
+    of them exists), a directory that is missing or not writable (E900)."""
+    from matc.system.atomic import write_error
+    kind = package_kind(option, path)
+    for name, written in maps.items():
+        if _same(path, written):
+            raise write_error(path, f"it is the {name} map's file, which the package refers to")
+    for source in inputs:
+        if source not in (None, "-") and _same(path, source):
+            raise write_error(path, "it is an input of this run; choose another output file")
+    map_problems(option, maps, metadata)
+    if kind != "glb":
+        for written in maps.values():
+            relative_reference(written, path)
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(directory):
+        raise write_error(path, "its directory does not exist")
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise write_error(path, "its directory is not writable")
+
+
+def relative_reference(target: str, package: str) -> str:
+    """``target``'s path relative to the directory of ``package``, with forward
+    slashes (what glTF URIs and MaterialX file names hold); E901 where there
+    is none (another drive)."""
+    try:
+        rel = os.path.relpath(os.path.abspath(target), os.path.dirname(os.path.abspath(package)))
+    except ValueError:
+        raise usage(f"{display_path(target)} has no path relative to {display_path(package)} "
+                    "(another drive); put the package beside its maps") from None
+    if any(unsafe(c) for c in rel):
+        raise usage(f"{display_path(target)}: a package cannot refer to a file name with control characters "
+                    "or bytes that are not UTF-8; rename the map")
+    return Path(rel).as_posix()
+
+
+def uri_reference(target: str, package: str) -> str:
+    """A relative URI reference (RFC 3986) to ``target`` from ``package``."""
+    return urllib.parse.quote(relative_reference(target, package), safe="/")
+
+
+def set_problems(option: str, texture_set) -> None:
+    """map_problems of the maps that were written."""
+    map_problems(option, {m.map: m.path for m in texture_set.maps}, {m.map: m.metadata for m in texture_set.maps})
+
+
+def package_bytes(option: str, path: str, texture_set) -> bytes:
+    """The bytes of the package at ``path`` (its kind from ``option`` and the suffix)."""
+    kind = package_kind(option, path)
+    if kind == "mtlx":
+        from matc.backends.packages.mtlx import mtlx_document
+        return mtlx_document(texture_set, path)
+    from matc.backends.packages.gltf import glb_asset, gltf_asset
+    return gltf_asset(texture_set, path) if kind == "gltf" else glb_asset(texture_set)
+
+
+def write_package(option: str, path: str, texture_set) -> None:
+    """Check, make and atomically write one package (one file: a .gltf's buffer
+    is a data URI inside it, so the asset appears whole or not at all)."""
+    from matc.system.atomic import write_atomic
+    package_problems(option, path, {m.map: m.path for m in texture_set.maps},
+                     {m.map: m.metadata for m in texture_set.maps})
+    write_atomic(path, package_bytes(option, path, texture_set))

@@ -1,0 +1,107 @@
+"""A MaterialX document of a texture set: image nodes feeding a
+standard_surface, and a surfacematerial that binds it.
+
+- albedo: an ``image`` of type color3 into ``base_color`` (base 1), with
+  colorspace ``srgb_texture`` where its file is sRGB-encoded (8- and 16-bit
+  files) and ``lin_rec709`` where it is linear (EXR); the document's
+  working colour space is lin_rec709.
+- normal: an ``image`` of type vector3 (data: no colour space) through a
+  ``normalmap`` node into ``normal``; MaterialX's tangent space is +Y up,
+  the OpenGL convention.
+- height: an ``image`` of type float into a ``displacement`` shader, through
+  a ``remap`` back to the baked distances where the file was normalised
+  (its recorded range), so the displacement is the material's own.
+- emission, where the set has one: an ``image`` (colour, as albedo) into
+  ``emission_color`` with emission 1.
+
+Verse defines a diffuse surface (see matc.backends.packages.gltf), so
+metalness is 0 and specular_roughness 1, as in the glTF package.  MaterialX's
+texture coordinates start at the bottom-left like the bake plane's, so the
+images are read as baked.  Address modes are periodic where the set is
+tileable and clamp otherwise.  File names are relative to the document.
+"""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+from matc import __version__
+from matc.backends.packages import HEIGHT_RANGE, TILEABLE, relative_reference, set_problems
+
+MATERIALX_VERSION = "1.39"
+LINEAR_SUFFIXES = (".exr",)
+
+
+def node_name(text: str) -> str:
+    """A valid MaterialX element name (letters, digits, underscores; not starting with a digit)."""
+    name = re.sub(r"[^A-Za-z0-9_]", "_", text) or "_"
+    return "_" + name if name[0].isdigit() else name
+
+
+def _input(name: str, kind: str, *, value=None, node=None, **attrs) -> str:
+    extra = "".join(f" {k}={quoteattr(str(v))}" for k, v in attrs.items())
+    ref = f" nodename={quoteattr(node)}" if node is not None else f" value={quoteattr(str(value))}"
+    return f'    <input name="{name}" type="{kind}"{ref}{extra} />'
+
+
+def _element(tag: str, name: str, kind: str, inputs: list) -> list:
+    return [f'  <{tag} name={quoteattr(name)} type="{kind}">', *inputs, f"  </{tag}>"]
+
+
+def _number(x) -> str:
+    return repr(float(x))
+
+
+def mtlx_document(texture_set, path: str) -> bytes:
+    """The document at ``path`` (file names relative to it), as UTF-8 XML."""
+    set_problems("--mtlx", texture_set)
+    base = node_name(texture_set.material)
+    tileable = bool(texture_set.maps) and all(bool(m.metadata.get(TILEABLE)) for m in texture_set.maps)
+    address = "periodic" if tileable else "clamp"
+    lines: list = []
+
+    def image(m, kind: str) -> str:
+        name = f"{base}_{node_name(m.map)}_image"
+        file_attrs = {}
+        if m.role == "color":
+            linear = Path(m.path).suffix.lower() in LINEAR_SUFFIXES
+            file_attrs["colorspace"] = "lin_rec709" if linear else "srgb_texture"
+        lines.extend(_element("image", name, kind, [
+            _input("file", "filename", value=relative_reference(m.path, path), **file_attrs),
+            _input("uaddressmode", "string", value=address), _input("vaddressmode", "string", value=address)]))
+        return name
+
+    surface = [_input("base", "float", value="1.0"),
+               _input("base_color", "color3", node=image(texture_set.get("albedo"), "color3")),
+               _input("metalness", "float", value="0.0"), _input("specular_roughness", "float", value="1.0")]
+    normal = texture_set.get("normal")
+    if normal is not None:
+        lines.extend(_element("normalmap", f"{base}_normalmap", "vector3",
+                              [_input("in", "vector3", node=image(normal, "vector3"))]))
+        surface.append(_input("normal", "vector3", node=f"{base}_normalmap"))
+    emission = texture_set.get("emission")
+    if emission is not None:
+        surface += [_input("emission", "float", value="1.0"),
+                    _input("emission_color", "color3", node=image(emission, "color3"))]
+    lines.extend(_element("standard_surface", f"{base}_surface", "surfaceshader", surface))
+    shaders = [_input("surfaceshader", "surfaceshader", node=f"{base}_surface")]
+    height = texture_set.get("height")
+    if height is not None:
+        distance = image(height, "float")
+        span = height.metadata.get(HEIGHT_RANGE)
+        if span is not None:
+            low, high = span
+            lines.extend(_element("remap", f"{base}_height_distance", "float", [
+                _input("in", "float", node=distance), _input("outlow", "float", value=_number(low)),
+                _input("outhigh", "float", value=_number(high))]))
+            distance = f"{base}_height_distance"
+        lines.extend(_element("displacement", f"{base}_displacement", "displacementshader",
+                              [_input("displacement", "float", node=distance)]))
+        shaders.append(_input("displacementshader", "displacementshader", node=f"{base}_displacement"))
+    lines.extend(_element("surfacematerial", base, "material", shaders))
+    head = ['<?xml version="1.0" encoding="UTF-8"?>',
+            f"<!-- written by matc {__version__} -->",
+            f'<materialx version="{MATERIALX_VERSION}" colorspace="lin_rec709">']
+    return ("\n".join([*head, *lines, "</materialx>"]) + "\n").encode("utf-8")
+
