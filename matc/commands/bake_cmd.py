@@ -70,11 +70,16 @@ class _Progress:
 @click.option("--alternative", type=click.Choice(["a", "b"]), help="Which path every alternative takes (default a).")
 @click.option("--time", "time_", type=FINITE, help="The value of animation fragments (default 0).")
 @click.option("--shrink-constant", is_flag=True, help="Write a bake whose pixels are all equal as 1x1.")
+@click.option("--gltf", "gltf", type=click.Path(dir_okay=False), metavar="FILE.gltf|FILE.glb",
+              help="Also write a glTF 2.0 asset: a quad carrying the baked maps as its material.")
+@click.option("--mtlx", "mtlx", type=click.Path(dir_okay=False), metavar="FILE.mtlx",
+              help="Also write a MaterialX document: image nodes feeding a standard_surface.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no notes.")
 @click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True)
 @color_option
 def command(file, out, material, label, side, size, samples, precision, fmt, engine, scene, layers, bitmaps,
-            lights, environment, normal, view, alternative, time_, shrink_constant, quiet, input_format, color):
+            lights, environment, normal, view, alternative, time_, shrink_constant, gltf, mtlx, quiet, input_format,
+            color):
     """Bake FILE's material to a texture: its OUTPUT on the bake plane (the unit
     square, u right, v up, viewed head-on), lit by the bake context.
 
@@ -90,7 +95,9 @@ def command(file, out, material, label, side, size, samples, precision, fmt, eng
     bar = _Progress(not quiet and sys.stderr.isatty(), f"{width}x{height}")
     try:
         res = api.bake_texture(file, out, settings=settings, material=material, context=options, normal=normal,
-                               view=view, input_format=input_kind(input_format), progress=bar)
+                               view=view, input_format=input_kind(input_format), progress=bar,
+                               packages=[(option, path) for option, path in (("--gltf", gltf), ("--mtlx", mtlx))
+                                         if path is not None])
     finally:
         bar.end()
     show(res.diagnostics, color, Severity.WARNING if quiet else Severity.NOTE)

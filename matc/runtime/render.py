@@ -231,27 +231,55 @@ def prepare_bake(source, out: Optional[str] = None, *, settings=None, material: 
 def bake_texture(source, out: Optional[str] = None, *, settings=None, material: Optional[str] = None,
                  context: Optional[ContextOptions] = None, normal: Optional[str] = None,
                  view: Optional[str] = None, input_format: Optional[str] = None,
-                 progress: Optional[Callable[[str, int, int], None]] = None) -> Baked:
+                 progress: Optional[Callable[[str, int, int], None]] = None, packages: Sequence = ()) -> Baked:
     """Bake ``source``'s material (matc.runtime.bake.BakeSettings ``settings``) over the
     bake plane: to ``out`` (.exr or .png, atomically) or, when ``out`` is None,
     to ``Baked.pixels``.  ``normal`` and ``view`` are X,Y,Z specs of the
     plane's normal and the direction to the viewer.  ``progress(material,
-    rows_done, rows_total)`` is called after each band of a file bake."""
+    rows_done, rows_total)`` is called after each band of a file bake.
+    ``packages``: (option, path) pairs, ("--gltf", "a.gltf") or ("--mtlx",
+    "a.mtlx"), written of the maps baked (matc.backends.packages), checked
+    before any pixel is baked."""
     got, job = prepare_bake(source, out, settings=settings, material=material, context=context, normal=normal,
                             view=view, input_format=input_format)
     if job is None:
         return got
     from matc.runtime.bake import bake_array, bake_to_file
     try:
+        if packages:
+            _check_packages(packages, out, job, source, context or ContextOptions(), got.imports)
         if out is None:
             got.pixels = bake_array(job.material, job.settings, job.context)
         else:
             rows = (lambda done, total: progress(got.material, done, total)) if progress else None
             got.result = bake_to_file(job.material, job.settings, out, job.context,
                                       source_sha256=job.source_sha256, progress=rows)
+            if packages:
+                from matc.backends.packages import write_packages
+                write_packages(packages, _texture_set(job, got.result))
     except MatcError as e:
         got.diagnostics.extend(e.diagnostics)
     return got
+
+
+def _map_name(settings) -> str:
+    """The texture set's name of what ``settings`` bake: the output label."""
+    return settings.output
+
+
+def _check_packages(packages, out, job, source, options: ContextOptions, imports) -> None:
+    from matc.backends.packages import check_packages, usage
+    if out is None:
+        raise usage("a package refers to the map files it is made of: bake to a file (-o)")
+    check_packages(packages, {_map_name(job.settings): out},
+                   inputs=[source_path(source), *options.files(), *imports])
+
+
+def _texture_set(job, result):
+    from matc.runtime.texture_set import TextureSet, WrittenMap
+    role = "data" if job.settings.output == "displacement" else "color"
+    return TextureSet(job.material.name, (WrittenMap(job.material.name, _map_name(job.settings), result.path, role,
+                                                     result.width, result.height, tuple(result.channels)),))
 
 
 def render_preview(source, out: Optional[str] = None, *, settings=None, material: Optional[str] = None,

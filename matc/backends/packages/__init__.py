@@ -149,3 +149,21 @@ def write_package(option: str, path: str, texture_set) -> None:
     package_problems(option, path, {m.map: m.path for m in texture_set.maps},
                      {m.map: m.metadata for m in texture_set.maps})
     write_atomic(path, package_bytes(option, path, texture_set))
+
+
+def check_packages(packages, maps: Mapping[str, str], metadata: Mapping[str, Mapping] = {}, inputs=()) -> None:
+    """package_problems for each (option, path) of ``packages``, and E900 for two at one path."""
+    from matc.system.atomic import write_error
+    seen: dict = {}
+    for option, path in packages:
+        package_problems(option, path, maps, metadata, inputs)
+        key = os.path.normcase(os.path.realpath(path))
+        if key in seen:
+            raise write_error(path, f"{seen[key]} writes it too")
+        seen[key] = option
+
+
+def write_packages(packages, texture_set) -> None:
+    """Each (option, path) of ``packages``, made of ``texture_set``."""
+    for option, path in packages:
+        write_package(option, path, texture_set)
