@@ -85,9 +85,9 @@ def map_problems(option: str, maps: Mapping[str, str], metadata: Mapping[str, Ma
 def package_problems(option: str, path: str, maps: Mapping[str, str], metadata: Mapping[str, Mapping] = {},
                      inputs=()) -> None:
     """Refuse (MatcError) a package at ``path`` made of ``maps`` before anything
-    is written: what :func:`map_problems` refuses, a wrong suffix (E901), a
-    path that names an input or one of the maps (E900; by name, so before any
-    of them exists), a directory that is missing or not writable (E900)."""
+    is written: a wrong suffix (E901), a path that names an input or one of
+    the maps (E900; by name, so before any of them exists), a directory that
+    is missing or not writable (E900), then what :func:`map_problems` refuses."""
     from matc.system.atomic import write_error
     kind = package_kind(option, path)
     for name, written in maps.items():
@@ -96,15 +96,15 @@ def package_problems(option: str, path: str, maps: Mapping[str, str], metadata: 
     for source in inputs:
         if source not in (None, "-") and _same(path, source):
             raise write_error(path, "it is an input of this run; choose another output file")
-    map_problems(option, maps, metadata)
-    if kind != "glb":
-        for written in maps.values():
-            relative_reference(written, path)
     directory = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(directory):
         raise write_error(path, "its directory does not exist")
     if not os.access(directory, os.W_OK | os.X_OK):
         raise write_error(path, "its directory is not writable")
+    if kind != "glb":
+        for written in maps.values():
+            relative_reference(written, path)
+    map_problems(option, maps, metadata)
 
 
 def relative_reference(target: str, package: str) -> str:
@@ -152,15 +152,20 @@ def write_package(option: str, path: str, texture_set) -> None:
 
 
 def check_packages(packages, maps: Mapping[str, str], metadata: Mapping[str, Mapping] = {}, inputs=()) -> None:
-    """package_problems for each (option, path) of ``packages``, and E900 for two at one path."""
-    from matc.system.atomic import write_error
+    """package_problems for each (option, path) of ``packages``, E900 for two at
+    one path, and atomic.guard_outputs' refusals of what exists already (a
+    hard link to an input, say)."""
+    from matc.system.atomic import guard_outputs, write_error
+    guard_outputs([*maps.values(), *(path for _, path in packages)], inputs)
     seen: dict = {}
     for option, path in packages:
-        package_problems(option, path, maps, metadata, inputs)
+        package_kind(option, path)
         key = os.path.normcase(os.path.realpath(path))
         if key in seen:
             raise write_error(path, f"{seen[key]} writes it too")
         seen[key] = option
+    for option, path in packages:
+        package_problems(option, path, maps, metadata, inputs)
 
 
 def write_packages(packages, texture_set) -> None:
