@@ -73,7 +73,8 @@ def _set(directory: Path, size=16, name="marble", normal=True, height=True, meta
         maps.append(WrittenMap(name, "normal", str(png), "data", size, size, ("R", "G", "B"), meta))
     if height:
         maps.append(WrittenMap(name, "height", str(exr), "data", size, size, ("Y",),
-                               {**meta, "matc:height_range": (0.0, 0.02)}))
+                               {**meta, "matc:height_range": "normalized", "matc:height_min": "0.0",
+                                "matc:height_max": "0.02"}))
     return TextureSet(name, tuple(maps))
 
 

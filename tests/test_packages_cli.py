@@ -1,52 +1,141 @@
-"""matc bake --gltf / --mtlx on the command line: what is refused before any
-pixel is baked, with its exit status, and that nothing is written then."""
+"""matc bake --gltf / --mtlx on the command line: the set they need baked in
+the same run and packaged (checked by the Khronos validator and MaterialX,
+through test_packages' helpers), and what is refused before any pixel is
+baked, with its exit status, leaving nothing behind."""
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
 import pytest
 
 from cli_support import matc
+from test_packages import _clean, _validated, _validator_report
 
 ROOT = Path(__file__).resolve().parent.parent
-MARBLE = str(ROOT / "stdlib_materials" / "marble.mat")
+STDLIB = ROOT / "stdlib_materials"
+MARBLE = str(STDLIB / "marble.mat")
+TWO = f'''import "{STDLIB.as_posix()}/common.mat"
+material flat {{ output color(front: lit(rgb(0.2, 0.4, 0.6))) }}
+material bumpy {{
+    n = turbulence(uv_scaled(4))
+    output color(front: lit(n))
+    output displacement(front: n * 0.01)
+}}
+'''
 
 
-def _refused(tmp_path, *args, code: str, status: int = 2) -> str:
+def _bake(tmp_path, *args, source=MARBLE):
+    return matc("bake", source, "--size", "16", *args, text=True, cwd=tmp_path)
+
+
+def _refused(tmp_path, *args, code: str, status: int = 2, source=MARBLE) -> str:
     before = sorted(os.listdir(tmp_path))
-    r = matc("bake", MARBLE, "--size", "8", "--engine", "numpy", *args, text=True, cwd=tmp_path)
+    r = _bake(tmp_path, *args, source=source)
     assert r.returncode == status, r.stderr
-    assert f"[{code}]" in r.stderr and "Traceback" not in r.stderr
+    assert f"[{code}]" in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert sorted(os.listdir(tmp_path)) == before            # no map, no package, no temporary file
     return r.stderr
 
 
+def test_gltf_and_mtlx_bake_the_maps_they_need_and_pass_their_validators(tmp_path):
+    (tmp_path / "maps").mkdir()
+    r = _bake(tmp_path, "-o", "maps/{material}_{map}.png", "--gltf", "marble.gltf", "--mtlx", "marble.mtlx",
+              "-f", "json")
+    assert r.returncode == 0, r.stderr
+    written = [m["map"] for m in json.loads(r.stdout)["sets"][0]["maps"]]
+    assert written == ["albedo", "normal", "height"]                 # asked for by the packages, none by --map
+    assert sorted(os.listdir(tmp_path / "maps")) == ["marble_albedo.png", "marble_height.png", "marble_normal.png"]
+    report = _validator_report(tmp_path / "marble.gltf")
+    _clean(report)
+    assert report["issues"]["numInfos"] == 0
+    doc = json.loads((tmp_path / "marble.gltf").read_text())
+    assert [i["uri"] for i in doc["images"]] == ["maps/marble_albedo.png", "maps/marble_normal.png"]
+    assert _validated(tmp_path / "marble.mtlx")[1] == (True, "")
+
+
+def test_maps_asked_for_come_first_and_a_glb_embeds_them(tmp_path):
+    r = _bake(tmp_path, "--map", "color", "--map", "albedo", "-o", "{map}.png", "--gltf", "m.glb", "-f", "json")
+    assert r.returncode == 0, r.stderr
+    assert [m["map"] for m in json.loads(r.stdout)["sets"][0]["maps"]] == ["color", "albedo", "normal"]
+    _clean(_validator_report(tmp_path / "m.glb"))
+
+
+def test_several_materials_one_package_each_and_no_normal_where_nothing_displaces(tmp_path):
+    src = tmp_path / "two.mat"
+    src.write_text(TWO)
+    r = _bake(tmp_path, "-o", "{material}_{map}.png", "--gltf", "{material}.gltf", "--mtlx", "{material}.mtlx",
+              source=str(src))
+    assert r.returncode == 0, r.stderr
+    assert not (tmp_path / "flat_normal.png").exists() and (tmp_path / "bumpy_normal.png").exists()
+    flat = json.loads((tmp_path / "flat.gltf").read_text())
+    assert "normalTexture" not in flat["materials"][0] and flat["materials"][0]["name"] == "flat"
+    for name in ("flat", "bumpy"):
+        _clean(_validator_report(tmp_path / f"{name}.gltf"))
+        assert _validated(tmp_path / f"{name}.mtlx")[1][0]
+
+
+def test_several_materials_need_material_in_the_package_name(tmp_path):
+    src = tmp_path / "two.mat"
+    src.write_text(TWO)
+    assert "put {material} in it" in _refused(tmp_path, "-o", "{material}_{map}.png", "--gltf", "all.gltf",
+                                              code="E901", source=str(src))
+    assert "not {map}" in _refused(tmp_path, "-o", "{material}_{map}.png", "--mtlx", "{map}.mtlx",
+                                   code="E901", source=str(src))
+
+
 @pytest.mark.parametrize("option,name,wanted", [("--gltf", "m.json", ".gltf or .glb"), ("--mtlx", "m.xml", ".mtlx")])
 def test_a_package_without_its_suffix(tmp_path, option, name, wanted):
-    assert wanted in _refused(tmp_path, "-o", "m.png", option, name, code="E901")
+    assert wanted in _refused(tmp_path, "-o", "m_{map}.png", option, name, code="E901")
+
+
+def test_what_a_package_cannot_take(tmp_path):
+    assert "PNG or JPEG" in _refused(tmp_path, "-o", "m_{map}.exr", "--gltf", "m.gltf", code="E901")
+    assert "OpenGL (+Y)" in _refused(tmp_path, "-o", "m_{map}.png", "--normal-convention", "directx",
+                                     "--mtlx", "m.mtlx", code="E901")
+    assert "put {map} in -o" in _refused(tmp_path, "-o", "m.png", "--mtlx", "m.mtlx", code="E901")
+    r = _bake(tmp_path, "-o", "m.png", "--label", "color", "--gltf", "m.gltf")
+    assert r.returncode == 2 and "--gltf packages a texture set; --label is for a single output" in r.stderr
+    assert not os.listdir(tmp_path)
+
+
+def test_a_material_without_a_colour_output(tmp_path):
+    src = tmp_path / "bump.mat"
+    src.write_text("material bump { output displacement(front: rgb(0.1, 0.1, 0.1)) }\n")
+    _refused(tmp_path, "-o", "b_{map}.png", "--gltf", "b.gltf", code="E701", status=1, source=str(src))
 
 
 def test_a_package_over_an_input(tmp_path):
     """A hard link to the source (found by identity) and the source by another name."""
     source = tmp_path / "m.mat"
     source.write_text(Path(MARBLE).read_text().replace('import "common.mat"',
-                                                       f'import "{(ROOT / "stdlib_materials").as_posix()}/common.mat"'))
+                                                       f'import "{STDLIB.as_posix()}/common.mat"'))
     os.link(source, tmp_path / "same.gltf")
     os.symlink("m.mat", tmp_path / "named.mtlx")
     for option, package in (("--gltf", "same.gltf"), ("--mtlx", "named.mtlx")):
-        r = matc("bake", str(source), "-o", "m.png", "--size", "8", option, package, text=True, cwd=tmp_path)
-        assert r.returncode == 2 and "an input of this run" in r.stderr and "[E900]" in r.stderr, r.stderr
-        assert not (tmp_path / "m.png").exists()
+        assert "an input of this run" in _refused(tmp_path, "-o", "m_{map}.png", option, package, code="E900",
+                                                  source=str(source))
 
 
-def test_a_package_over_the_map_or_the_other_package(tmp_path):
-    os.symlink("m.png", tmp_path / "m.gltf")                  # dangling: compared by name
-    assert "the color map's file" in _refused(tmp_path, "-o", "m.png", "--gltf", "m.gltf", code="E900")
+def test_a_package_over_a_map_or_the_other_package(tmp_path):
+    os.symlink("m_albedo.png", tmp_path / "m.gltf")           # dangling: compared by name
+    assert "the albedo map's file" in _refused(tmp_path, "-o", "m_{map}.png", "--gltf", "m.gltf", code="E900")
     os.symlink("p.gltf", tmp_path / "p.mtlx")
-    assert "--gltf writes it too" in _refused(tmp_path, "-o", "m.png", "--gltf", "p.gltf", "--mtlx", "p.mtlx",
+    assert "--gltf writes it too" in _refused(tmp_path, "-o", "m_{map}.png", "--gltf", "p.gltf", "--mtlx", "p.mtlx",
                                               code="E900")
 
 
 def test_a_package_needs_a_directory(tmp_path):
-    assert "does not exist" in _refused(tmp_path, "-o", "m.png", "--gltf", "no/m.gltf", code="E900")
+    assert "does not exist" in _refused(tmp_path, "-o", "m_{map}.png", "--gltf", "no/m.gltf", code="E900")
+
+
+@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="root writes to any directory")
+def test_an_unwritable_directory(tmp_path):
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        assert "not writable" in _refused(tmp_path, "-o", "m_{map}.png", "--gltf", "locked/m.gltf", code="E900")
+    finally:
+        locked.chmod(0o700)

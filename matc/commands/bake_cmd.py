@@ -87,6 +87,12 @@ class _Progress:
 @click.option("--alternative", type=click.Choice(["a", "b"]), help="Which path every alternative takes (default a).")
 @click.option("--time", "time_", type=FINITE, help="The value of animation fragments (default 0).")
 @click.option("--shrink-constant", is_flag=True, help="Write a bake whose pixels are all equal as 1x1.")
+@click.option("--gltf", "gltf", type=click.Path(dir_okay=False), metavar="FILE.gltf|FILE.glb",
+              help="Also write a glTF 2.0 asset: a quad carrying the set (albedo, normal) as its material; "
+                   "implies --map (matc-bake(1), PACKAGES).")
+@click.option("--mtlx", "mtlx", type=click.Path(dir_okay=False), metavar="FILE.mtlx",
+              help="Also write a MaterialX document: image nodes (albedo, normal, height) feeding a "
+                   "standard_surface; implies --map.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no notes.")
 @click.option("-f", "--format", "report", type=click.Choice(["text", "json"]), default="text", show_default=True,
               help="json: what was written (each map's file, role, size, metadata) on standard output.")
@@ -94,7 +100,7 @@ class _Progress:
 @color_option
 def command(file, out, materials, label, maps, normal_strength, normal_convention, height_range, side, size,
             samples, precision, fmt, engine, scene, layers, bitmaps, lights, environment, normal, view, alternative,
-            time_, shrink_constant, quiet, report, input_format, color):
+            time_, shrink_constant, gltf, mtlx, quiet, report, input_format, color):
     """Bake FILE's material to a texture: its OUTPUT on the bake plane (the unit
     square, u right, v up, viewed head-on), lit by the bake context; or, with
     --map, a texture set of maps from one evaluation.
@@ -104,10 +110,12 @@ def command(file, out, materials, label, maps, normal_strength, normal_conventio
     """
     from matc.runtime.bake import BakeSettings
     width, height = size
-    if maps and (label is not None or shrink_constant):
-        raise click.UsageError(f"--map bakes a texture set; {'--label' if label is not None else '--shrink-constant'}"
+    packages = [(option, path) for option, path in (("--gltf", gltf), ("--mtlx", mtlx)) if path is not None]
+    if (maps or packages) and (label is not None or shrink_constant):
+        what = "--map bakes a texture set" if maps else f"{packages[0][0]} packages a texture set"
+        raise click.UsageError(f"{what}; {'--label' if label is not None else '--shrink-constant'}"
                                " is for a single output (bake a label as --map LABEL)")
-    if not maps and len(materials) > 1:
+    if not maps and not packages and len(materials) > 1:
         raise click.UsageError("several --material need --map (a texture set with {material} in -o)")
     settings = BakeSettings(output=label or "color", side=side, width=width, height=height, samples=samples,
                             precision=precision, format=fmt, engine=engine, shrink_constant=shrink_constant)
@@ -115,13 +123,13 @@ def command(file, out, materials, label, maps, normal_strength, normal_conventio
                                  environment=environment, time=time_, alternative=alternative)
     bar = _Progress(not quiet and sys.stderr.isatty(), f"{width}x{height}")
     try:
-        if maps:
+        if maps or packages:
             from matc.runtime.maps import MapOptions
             mopts = MapOptions(normal_strength=normal_strength, normal_convention=normal_convention,
                                height_range=height_range)
             res = api.bake_set(file, out, maps=maps, materials=materials or None, settings=settings,
                                map_options=mopts, context=options, normal=normal, view=view,
-                               input_format=input_kind(input_format), progress=bar)
+                               input_format=input_kind(input_format), progress=bar, packages=packages)
         else:
             res = api.bake_texture(file, out, settings=settings, material=materials[0] if materials else None,
                                    context=options, normal=normal, view=view, input_format=input_kind(input_format),
@@ -129,7 +137,7 @@ def command(file, out, materials, label, maps, normal_strength, normal_conventio
     finally:
         bar.end()
     show(res.diagnostics, color, Severity.WARNING if quiet else Severity.NOTE)
-    if maps:
+    if maps or packages:
         if report == "json" and res.ok:
             click.echo(_json([_set_json(ts) for ts in res.sets], res.engine))
         raise SystemExit(res.exit_status())

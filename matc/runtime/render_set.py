@@ -84,6 +84,33 @@ def output_paths(pattern: str, materials: Sequence[str], maps: Sequence[str]) ->
     return out
 
 
+def package_outputs(packages, materials: Sequence[str]) -> dict:
+    """material -> its (option, path) packages: each path a pattern that may
+    hold {material} (and must, for several materials); E901 otherwise."""
+    out: dict = {mat: [] for mat in materials}
+    for option, pattern in packages:
+        used = pattern_fields(pattern)
+        if "map" in used:
+            raise MatcError([diag("E901", f"{option} '{display(pattern)}': a package holds every map; "
+                                          "its name may hold {material}, not {map}")])
+        if len(materials) > 1 and "material" not in used:
+            raise MatcError([diag("E901", f"{option}: {len(materials)} materials ({', '.join(materials)}) would "
+                                          f"all be packaged in '{display(pattern)}'; put {{material}} in it")])
+        for mat in materials:
+            out[mat].append((option, pattern.format(material=file_name_part(mat))))
+    return out
+
+
+def _displaced(material, side: str) -> bool:
+    """Whether ``material`` has a displacement output on ``side`` (a normal map can be made of it)."""
+    from matc.runtime.evaluate import output_root
+    try:
+        output_root(material, "displacement", side)
+    except MatcError:
+        return False
+    return True
+
+
 def _directories_exist(paths) -> None:
     for path in paths:
         parent = os.path.dirname(os.path.abspath(path))
@@ -95,12 +122,17 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
              materials: Optional[Sequence[str]] = None, settings=None, map_options=None,
              context: Optional[ContextOptions] = None, normal: Optional[str] = None,
              view: Optional[str] = None, input_format: Optional[str] = None,
-             progress: Optional[Callable[[str, int, int], None]] = None) -> BakedSet:
+             progress: Optional[Callable[[str, int, int], None]] = None, packages: Sequence = ()) -> BakedSet:
     """Bake the texture set ``maps`` (matc-bake(1), MAPS) of ``source``'s
     ``materials`` (None: every material) to the files ``pattern`` names
     ({material}, {map}) or, when ``pattern`` is None, to ``BakedSet.pixels``.
     ``settings`` is a matc.runtime.bake.BakeSettings (its output and
-    shrink_constant are not used), ``map_options`` a matc.runtime.maps.MapOptions."""
+    shrink_constant are not used), ``map_options`` a matc.runtime.maps.MapOptions.
+    ``packages``: (option, path) pairs, ("--gltf", "a.gltf") or ("--mtlx",
+    "{material}.mtlx"), written of each material's set after it
+    (matc.backends.packages); the maps they are made of are baked too, and
+    everything they would refuse is refused before the first pixel."""
+    from matc.backends.packages import check_packages, usage, with_package_maps, write_packages
     from matc.runtime import context as ctxmod
     from matc.runtime.bake import BakeSettings, check_settings
     from matc.runtime.bake_set import ENGINE_NOTE, bake_set as bake_plan, check_paths, refuse_gl
@@ -110,9 +142,10 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
     map_options = map_options or MapOptions()
     options = context or ContextOptions()
     maps = list(dict.fromkeys(maps))
+    packages = tuple(packages)
     got = BakedSet(engine=ENGINE_NOTE)
     try:
-        if not maps:
+        if not maps and not packages:
             raise MatcError([diag("E901", "no map to bake")])
         bad = map_options.problems()
         if bad:
@@ -130,11 +163,21 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
         if not mats:
             raise MatcError([diag("E901", f"{display(str(getattr(source, 'name', source)))} has no material "
                                           f"to bake")])
+        kinds = [option for option, _ in packages]
+        maps_of = {m.name: list(with_package_maps(maps, kinds, _displaced(m, settings.side))) for m in mats}
         if pattern is not None:
-            paths = output_paths(pattern, [m.name for m in mats], maps)
+            paths = output_paths(pattern, [m.name for m in mats], list(dict.fromkeys(sum(maps_of.values(), []))))
             guard_outputs(list(paths.values()), [source_path(source), *options.files()])
             check_paths(paths)
             _directories_exist(paths.values())
+        packaged = package_outputs(packages, [m.name for m in mats])
+        if packages:
+            if pattern is None:
+                raise usage("a package refers to the map files it is made of: bake them to files (-o)")
+            conventions = {"normal": {"matc:normal_convention": map_options.normal_convention}}
+            for m in mats:
+                check_packages(packaged[m.name], {k: paths[(m.name, k)] for k in maps_of[m.name]}, conventions,
+                               [source_path(source), *options.files(), *got.imports])
         ctx = build_context(sc, options, options.alternative, base_bitmaps=vml_bitmaps(source, input_format))
         ch: dict = {}
         if normal:
@@ -144,7 +187,7 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
         ctx = ctx.replace(**ch)
         plans = []
         for mat in mats:
-            plan = plan_set(mat, maps, settings.side, ctx)
+            plan = plan_set(mat, maps_of[mat.name], settings.side, ctx)
             missing = []
             for root in plan.roots + ([plan.slope_root] if plan.slope_root is not None else []):
                 missing.extend(d for d in check_context(plan.material, "", settings.side, plan.context,
@@ -158,11 +201,12 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
         written = []
         for mat, plan in plans:
             rows = (lambda done, total, name=mat.name: progress(name, done, total)) if progress else None
-            mine = {m: paths[(mat.name, m)] for m in maps} if pattern is not None else None
+            mine = {m: paths[(mat.name, m)] for m in maps_of[mat.name]} if pattern is not None else None
             ts, pixels, _ = bake_plan(plan, settings, map_options, mine, material_name=mat.name,
                                       source_sha256=sha, progress=rows)
             if ts is not None:
                 written.append(ts)
+                write_packages(packaged[mat.name], ts)
             else:
                 got.pixels[mat.name] = pixels
         got.sets = tuple(written)

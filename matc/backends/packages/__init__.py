@@ -33,13 +33,30 @@ GLTF_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 #: What a written map's metadata says about it (matc.runtime.texture_set.WrittenMap.metadata).
 NORMAL_CONVENTION = "matc:normal_convention"      # "opengl" (+Y) or "directx" (-Y)
 TILEABLE = "matc:tileable"                        # true when opposite edges meet
-HEIGHT_RANGE = "matc:height_range"                # (low, high) a normalised height was mapped from
+HEIGHT_RANGE = "matc:height_range"                # "normalized" (from [min, max] to [0, 1]) or "absolute"
+HEIGHT_MIN, HEIGHT_MAX = "matc:height_min", "matc:height_max"
+
+
+def height_span(metadata: Mapping):
+    """(low, high) that a normalised height map's [0, 1] stands for; None for absolute heights."""
+    if metadata.get(HEIGHT_RANGE) != "normalized":
+        return None
+    return float(metadata[HEIGHT_MIN]), float(metadata[HEIGHT_MAX])
 
 
 def needed_maps(kind: str, displaced: bool) -> tuple:
     """The maps a ``kind`` package of a material is made of (``displaced``:
     the material has a displacement output)."""
     return ALWAYS + (WHERE_DISPLACED[kind] if displaced else ())
+
+
+def with_package_maps(maps, options, displaced: bool) -> tuple:
+    """``maps`` (asked for) and, after them, those the packages of ``options``
+    ("--gltf", "--mtlx") are made of that were not asked for."""
+    wanted = list(maps)
+    for option in options:
+        wanted += [m for m in needed_maps(package_kind_of(option), displaced) if m not in wanted]
+    return tuple(wanted)
 
 
 def usage(message: str) -> MatcError:

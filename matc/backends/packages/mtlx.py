@@ -27,7 +27,7 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from matc import __version__
-from matc.backends.packages import HEIGHT_RANGE, TILEABLE, relative_reference, set_problems
+from matc.backends.packages import TILEABLE, height_span, relative_reference, set_problems
 
 MATERIALX_VERSION = "1.39"
 LINEAR_SUFFIXES = (".exr",)
@@ -89,7 +89,7 @@ def mtlx_document(texture_set, path: str) -> bytes:
     height = texture_set.get("height")
     if height is not None:
         distance = image(height, "float")
-        span = height.metadata.get(HEIGHT_RANGE)
+        span = height_span(height.metadata)
         if span is not None:
             low, high = span
             lines.extend(_element("remap", f"{base}_height_distance", "float", [
