@@ -217,7 +217,8 @@ def test_material_asset_and_bytes(tmp_path):
     doc = json.loads(one)
     assert doc["asset"]["generator"] == f"matc {matc.__version__}"
     mat = doc["materials"][0]
-    assert mat["pbrMetallicRoughness"]["metallicFactor"] == 0.0 and "emissiveTexture" not in mat
+    assert mat["pbrMetallicRoughness"]["metallicFactor"] == 0.0
+    assert mat["pbrMetallicRoughness"]["roughnessFactor"] == 1.0
 
     def uri(ref):
         return doc["images"][doc["textures"][ref["index"]]["source"]]["uri"]

@@ -24,7 +24,7 @@ SUFFIXES = {"gltf": (".gltf", ".glb"), "mtlx": (".mtlx",)}
 OPTION = {"gltf": "--gltf", "mtlx": "--mtlx"}
 #: The maps each package is made of: base colour always; the normal (and, for
 #: MaterialX's displacement shader, the height) where the material displaces.
-#: glTF has no displacement.  An "emission" map, where a set has one, is used too.
+#: glTF has no displacement.
 ALWAYS = ("albedo",)
 WHERE_DISPLACED = {"gltf": ("normal",), "mtlx": ("normal", "height")}
 #: glTF 2.0's core image formats (KTX2 needs an extension).

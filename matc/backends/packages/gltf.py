@@ -11,13 +11,13 @@ with w = +1, so the bitangent N x T is +Y (+V), the "up" of an OpenGL
 normal map, which is what glTF's normalTexture is.
 
 Material: baseColorTexture is the albedo map (sRGB); normalTexture the
-normal map (linear, +Y), where the set has one; emissiveTexture, with
-emissiveFactor 1, an "emission" map, where the set has one.  Verse's
-fragments define a diffuse surface (light's normal fall-off and the perfect
-mirror of reflection have no roughness or metalness to bake), so the
-material is a dielectric (metallicFactor 0) of roughnessFactor 1 with no
-metallicRoughnessTexture and no occlusionTexture (no fragment defines
-occlusion).  glTF has no displacement: a height map is not part of it.
+normal map (linear, +Y), where the set has one.  Verse's fragments define a
+diffuse surface (light's normal fall-off and the perfect mirror of
+reflection have no roughness or metalness to bake), so the material is a
+dielectric (metallicFactor 0) of roughnessFactor 1 with no
+metallicRoughnessTexture; no fragment defines occlusion or emission, and a
+baked "reflection" map is the environment's mirror image, which no glTF
+slot holds.  glTF has no displacement: a height map is not part of it.
 Samplers repeat where the set is tileable and clamp to the edge otherwise
 (a repeating sampler would blend an untileable texture's opposite edges at
 the quad's border).
@@ -111,7 +111,7 @@ def _tileable(texture_set) -> bool:
 def _document(texture_set, image_of) -> tuple[dict, _Buffer]:
     """The asset as JSON data and its buffer; ``image_of(buffer, map)`` gives the image object of a map."""
     set_problems("--gltf", texture_set)
-    normal, emission = texture_set.get("normal"), texture_set.get("emission")
+    normal = texture_set.get("normal")
     buf = _Buffer()
     primitive = {"indices": buf.accessor(np.array(TRIANGLE_INDICES, np.uint16), UNSIGNED_SHORT,
                                          ELEMENT_ARRAY_BUFFER),
@@ -130,9 +130,6 @@ def _document(texture_set, image_of) -> tuple[dict, _Buffer]:
                                                         "metallicFactor": 0.0, "roughnessFactor": 1.0}}
     if normal is not None:
         material["normalTexture"] = texture(normal)
-    if emission is not None:
-        material["emissiveTexture"] = texture(emission)
-        material["emissiveFactor"] = [1.0, 1.0, 1.0]
     wrap = REPEAT if _tileable(texture_set) else CLAMP_TO_EDGE
     doc = {
         "asset": {"version": "2.0", "generator": f"matc {__version__}"},

@@ -11,8 +11,6 @@ standard_surface, and a surfacematerial that binds it.
 - height: an ``image`` of type float into a ``displacement`` shader, through
   a ``remap`` back to the baked distances where the file was normalised
   (its recorded range), so the displacement is the material's own.
-- emission, where the set has one: an ``image`` (colour, as albedo) into
-  ``emission_color`` with emission 1.
 
 Verse defines a diffuse surface (see matc.backends.packages.gltf), so
 metalness is 0 and specular_roughness 1, as in the glTF package.  MaterialX's
@@ -80,10 +78,6 @@ def mtlx_document(texture_set, path: str) -> bytes:
         lines.extend(_element("normalmap", f"{base}_normalmap", "vector3",
                               [_input("in", "vector3", node=image(normal, "vector3"))]))
         surface.append(_input("normal", "vector3", node=f"{base}_normalmap"))
-    emission = texture_set.get("emission")
-    if emission is not None:
-        surface += [_input("emission", "float", value="1.0"),
-                    _input("emission_color", "color3", node=image(emission, "color3"))]
     lines.extend(_element("standard_surface", f"{base}_surface", "surfaceshader", surface))
     shaders = [_input("surfaceshader", "surfaceshader", node=f"{base}_surface")]
     height = texture_set.get("height")
