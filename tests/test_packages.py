@@ -200,12 +200,13 @@ def test_tangent_frame_is_the_opengl_normal_maps(tmp_path):
 
 def test_samplers_repeat_only_a_tileable_set(tmp_path):
     plain = _gltf_maps(_set(tmp_path / "a"))
-    tiled = _gltf_maps(_set(tmp_path / "b", meta={"matc:tileable": True}))
+    tiled = _gltf_maps(_set(tmp_path / "b", meta={"matc:tileable": "1"}))
+    said_not = _gltf_maps(_set(tmp_path / "c", meta={"matc:tileable": "0"}))
     wraps = []
-    for ts in (plain, tiled):
+    for ts in (plain, tiled, said_not):
         doc = json.loads(package_bytes("--gltf", str(tmp_path / "m.gltf"), ts))
         wraps.append((doc["samplers"][0]["wrapS"], doc["samplers"][0]["wrapT"]))
-    assert wraps == [(33071, 33071), (10497, 10497)]
+    assert wraps == [(33071, 33071), (10497, 10497), (33071, 33071)]
 
 
 def test_material_asset_and_bytes(tmp_path):

@@ -37,6 +37,13 @@ HEIGHT_RANGE = "matc:height_range"                # "normalized" (from [min, max
 HEIGHT_MIN, HEIGHT_MAX = "matc:height_min", "matc:height_max"
 
 
+def tileable(texture_set) -> bool:
+    """Whether every map of the set tiles (its metadata says so: a file's
+    attribute reads back as text, so "1" and "true" count, "0" does not)."""
+    return bool(texture_set.maps) and all(str(m.metadata.get(TILEABLE, "")).lower() in ("1", "true")
+                                          for m in texture_set.maps)
+
+
 def height_span(metadata: Mapping):
     """(low, high) that a normalised height map's [0, 1] stands for; None for absolute heights."""
     if metadata.get(HEIGHT_RANGE) != "normalized":

@@ -38,7 +38,7 @@ import numpy as np
 from matc import __version__
 from matc.diagnostics import MatcError, diag
 from matc.display import display_path
-from matc.backends.packages import TILEABLE, set_problems, uri_reference
+from matc.backends.packages import set_problems, tileable, uri_reference
 
 # glTF's enumerations (the specification's values).
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
@@ -104,10 +104,6 @@ def _number(x):
     return int(x) if isinstance(x, np.integer) else float(x)
 
 
-def _tileable(texture_set) -> bool:
-    return bool(texture_set.maps) and all(bool(m.metadata.get(TILEABLE)) for m in texture_set.maps)
-
-
 def _document(texture_set, image_of) -> tuple[dict, _Buffer]:
     """The asset as JSON data and its buffer; ``image_of(buffer, map)`` gives the image object of a map."""
     set_problems("--gltf", texture_set)
@@ -130,7 +126,7 @@ def _document(texture_set, image_of) -> tuple[dict, _Buffer]:
                                                         "metallicFactor": 0.0, "roughnessFactor": 1.0}}
     if normal is not None:
         material["normalTexture"] = texture(normal)
-    wrap = REPEAT if _tileable(texture_set) else CLAMP_TO_EDGE
+    wrap = REPEAT if tileable(texture_set) else CLAMP_TO_EDGE
     doc = {
         "asset": {"version": "2.0", "generator": f"matc {__version__}"},
         "scene": 0, "scenes": [{"name": name, "nodes": [0]}], "nodes": [{"name": name, "mesh": 0}],

@@ -25,7 +25,7 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from matc import __version__
-from matc.backends.packages import TILEABLE, height_span, relative_reference, set_problems
+from matc.backends.packages import height_span, relative_reference, set_problems, tileable
 
 MATERIALX_VERSION = "1.39"
 LINEAR_SUFFIXES = (".exr",)
@@ -55,8 +55,7 @@ def mtlx_document(texture_set, path: str) -> bytes:
     """The document at ``path`` (file names relative to it), as UTF-8 XML."""
     set_problems("--mtlx", texture_set)
     base = node_name(texture_set.material)
-    tileable = bool(texture_set.maps) and all(bool(m.metadata.get(TILEABLE)) for m in texture_set.maps)
-    address = "periodic" if tileable else "clamp"
+    address = "periodic" if tileable(texture_set) else "clamp"
     lines: list = []
 
     def image(m, kind: str) -> str:
