@@ -281,6 +281,24 @@ def test_materialx_document_validates_and_binds_the_maps(tmp_path):
     assert path.read_bytes() == package_bytes("--mtlx", str(path), ts)
 
 
+def test_materialx_generates_a_shader_that_samples_every_map(tmp_path):
+    """Beyond validate(): MaterialX's own GLSL generator compiles the material
+    (every node has an implementation, every connection a type it takes)."""
+    gen_shader = pytest.importorskip("MaterialX.PyMaterialXGenShader")
+    gen_glsl = pytest.importorskip("MaterialX.PyMaterialXGenGlsl")
+    mx = _materialx()
+    path = tmp_path / "marble.mtlx"
+    write_package("--mtlx", str(path), _set(tmp_path))
+    doc, (ok, message) = _validated(path)
+    assert ok, message
+    generator = gen_glsl.GlslShaderGenerator.create()
+    context = gen_shader.GenContext(generator)
+    context.registerSourceCodeSearchPath(mx.getDefaultDataSearchPath())
+    shader = generator.generate("marble", doc.getNode("marble"), context)
+    pixel = shader.getSourceCode(gen_shader.PIXEL_STAGE)
+    assert all(f"marble_{m}_image" in pixel for m in ("albedo", "normal"))     # (GLSL does not displace)
+
+
 def test_materialx_validate_can_fail(tmp_path):
     """The check can fail: a base_color fed a float image is a type mismatch."""
     ts = _set(tmp_path, normal=False, height=False)
