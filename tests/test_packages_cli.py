@@ -139,3 +139,13 @@ def test_an_unwritable_directory(tmp_path):
         assert "not writable" in _refused(tmp_path, "-o", "m_{map}.png", "--gltf", "locked/m.gltf", code="E900")
     finally:
         locked.chmod(0o700)
+
+
+def test_packages_are_deterministic(tmp_path):
+    got = []
+    for run in ("a", "b"):
+        (tmp_path / run).mkdir()
+        r = _bake(tmp_path / run, "-o", "{map}.png", "--gltf", "m.gltf", "--mtlx", "m.mtlx")
+        assert r.returncode == 0, r.stderr
+        got.append([(tmp_path / run / name).read_bytes() for name in ("m.gltf", "m.mtlx")])
+    assert got[0] == got[1]
