@@ -21,7 +21,6 @@ from matc.display import display_path, unsafe
 
 #: Which file names make which package.
 SUFFIXES = {"gltf": (".gltf", ".glb"), "mtlx": (".mtlx",)}
-OPTION = {"gltf": "--gltf", "mtlx": "--mtlx"}
 #: The maps each package is made of: base colour always; the normal (and, for
 #: MaterialX's displacement shader, the height) where the material displaces.
 #: glTF has no displacement.
