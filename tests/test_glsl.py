@@ -162,7 +162,7 @@ def test_helpers_once_for_many_materials():
     two = Program(p.materials + (Material("second", p.materials[0].fragments),))
     src = emit_glsl(two).source
     assert src.count("float matc_divide(") == 1
-    assert src.count("float matc_noise_point(vec3 p)") == 1
+    assert src.count("float matc_noise_point(vec3 p, ivec3 period)") == 1
     assert src.count("const int matc_perm[256]") == 1
     assert "matc_second_color_front" in src and "matc_all_of_it_color_front" in src
 

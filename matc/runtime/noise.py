@@ -25,6 +25,11 @@ Results:
   (ties: the first in z, y, x order from -1 to +1).
 * ``noise_value(kind, x, y, z)``: the four fragment types, mapped to their
   ranges by matc.semantics.noise.
+* ``period``: per axis the cells after which a tiled noise repeats
+  (matc.semantics.noise.wrap_cell; UNTILED is the lattice's own 256).  Perlin
+  noise of another period takes :func:`_perlin_tiled`, the textbook walk with
+  its corners' cells wrapped: the same operations as the fast path on the
+  same values, so a period of 256 gives the untiled bits (a test holds it).
 * NaN or an infinity in any coordinate gives NaN: there is no lattice cell
   there.  Every finite input gives a value in the type's range.
 """
@@ -33,7 +38,7 @@ from __future__ import annotations
 import numpy as np
 
 from matc.runtime.numpy_xp import NumpyMath
-from matc.semantics.noise import in_range
+from matc.semantics.noise import UNTILED, in_range, wrap_cell
 
 from matc.semantics.noise_tables import (GRADIENTS, PERIOD, PERM, POINT_JITTER_SALT,  # noqa: F401
                                      POINT_JITTER_SCALE, POINT_VALUE_SALT, POINT_VALUE_SCALE)
@@ -179,9 +184,41 @@ def _plane_tables(zi, zf, dtype):
     return out
 
 
-def perlin(x, y, z, dtype=np.float64) -> np.ndarray:
+def _cells(c):
+    """(the integer cell floor(c), unmasked, in -PERIOD..PERIOD - 1 for a
+    wrapped coordinate; the fraction c - floor(c))."""
+    f = np.floor(c)
+    return f.astype(np.intp), c - f
+
+
+def _perlin_tiled(x, y, z, period, dtype) -> np.ndarray:
+    """Perlin noise whose corner cells repeat with ``period`` (per axis)."""
+    x, y, z, finite = _prepare(x, y, z, dtype)
+    (cx, xf), (cy, yf), (cz, zf) = _cells(x), _cells(y), _cells(z)
+    cells = [tuple(wrap_cell(c + d, p) for d in (0, 1)) for c, p in zip((cx, cy, cz), period)]
+    u, v, w = _fade_fast(xf), _fade_fast(yf), _fade_fast(zf)
+    one = dtype.type(1)
+    fracs = ((xf, xf - one), (yf, yf - one), (zf, zf - one))
+    gx, gy, gz = _grad_tables(dtype)
+
+    def corner(di, dj, dk):
+        h = hash3(cells[0][di], cells[1][dj], cells[2][dk])
+        return gx[h] * fracs[0][di] + gy[h] * fracs[1][dj] + gz[h] * fracs[2][dk]
+
+    x0 = _lerp(u, corner(0, 0, 0), corner(1, 0, 0))
+    x1 = _lerp(u, corner(0, 1, 0), corner(1, 1, 0))
+    x2 = _lerp(u, corner(0, 0, 1), corner(1, 0, 1))
+    x3 = _lerp(u, corner(0, 1, 1), corner(1, 1, 1))
+    n = np.clip(_lerp(w, _lerp(v, x0, x1), _lerp(v, x2, x3)), -one, one)
+    return _finish(n, finite, dtype)
+
+
+def perlin(x, y, z, dtype=np.float64, period: tuple = UNTILED) -> np.ndarray:
     """Improved Perlin noise in [-1, 1] (NaN where a coordinate is not finite)."""
     dtype = np.dtype(dtype)
+    if tuple(period) != UNTILED:
+        with np.errstate(all="ignore"):
+            return _perlin_tiled(x, y, z, tuple(period), dtype)
     with np.errstate(all="ignore"):
         x, y, z = (np.asarray(c, dtype=dtype) for c in (x, y, z))
         shape = np.broadcast_shapes(x.shape, y.shape, z.shape)
@@ -242,19 +279,21 @@ def perlin(x, y, z, dtype=np.float64) -> np.ndarray:
         return _finish(n, finite, dtype)
 
 
-def point(x, y, z, dtype=np.float64) -> np.ndarray:
+def point(x, y, z, dtype=np.float64, period: tuple = UNTILED) -> np.ndarray:
     """Cell noise in [0, 1]: the value of the nearest jittered feature point."""
     dtype = np.dtype(dtype)
     with np.errstate(all="ignore"):
         x, y, z, finite = _prepare(x, y, z, dtype)
-        (xi, xf), (yi, yf), (zi, zf) = _lattice(x), _lattice(y), _lattice(z)
+        (cx, xf), (cy, yf), (cz, zf) = _cells(x), _cells(y), _cells(z)
+        xi, yi, zi = ({d: wrap_cell(c + d, p) for d in (-1, 0, 1)}
+                      for c, p in zip((cx, cy, cz), tuple(period)))
         jx, jy, jz, cellv = _point_tables(dtype)
         best = np.full(x.shape, np.inf, dtype=dtype)
         value = np.zeros(x.shape, dtype=dtype)
         for dk in (-1, 0, 1):
             for dj in (-1, 0, 1):
                 for di in (-1, 0, 1):
-                    h = hash3(xi + di, yi + dj, zi + dk)
+                    h = hash3(xi[di], yi[dj], zi[dk])
                     dx = (dtype.type(di) + jx[h]) - xf
                     dy = (dtype.type(dj) + jy[h]) - yf
                     dz = (dtype.type(dk) + jz[h]) - zf
@@ -276,5 +315,5 @@ def noise_value(kind: int, x, y, z, dtype=np.float64) -> np.ndarray:
 class NoiseMath(NumpyMath):
     """The numpy namespace with the lattice walks of this module."""
 
-    def noise(self, base: str, x, y, z):
-        return (perlin if base == "perlin" else point)(x, y, z, self.dtype)
+    def noise(self, base: str, x, y, z, period: tuple = UNTILED):
+        return (perlin if base == "perlin" else point)(x, y, z, self.dtype, period)

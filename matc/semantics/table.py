@@ -37,6 +37,9 @@ class Meaning:
     #: the folder computes it for constant inputs (noise of a constant is
     #: constant too, but the folder leaves it to the evaluator)
     folds: bool = True
+    #: (frag, fid, context) -> keyword arguments of ``value`` that the bake
+    #: context gives besides the links (noise: how it tiles the bake plane)
+    scene_args: Optional[Callable] = None
 
     @property
     def constant(self) -> bool:
@@ -60,7 +63,7 @@ MEANINGS: dict[FragmentType, Meaning] = {
     FragmentType.VIEW: Meaning(surface.view_value, True),
     FragmentType.GEOMETRY: Meaning(surface.geometry_value, True),
     FragmentType.TEXTURE: Meaning(surface.texture_value, True),
-    FragmentType.NOISE: Meaning(noise.noise_value, False, folds=False),
+    FragmentType.NOISE: Meaning(noise.noise_value, False, folds=False, scene_args=noise.tiling_of),
     FragmentType.BLENDER: Meaning(arithmetic.blender_value, False, _blender_reads),
     FragmentType.CLAMP: Meaning(arithmetic.clamp_value, False),
     FragmentType.MATRIX: Meaning(arithmetic.matrix_value, False, _matrix_reads),
@@ -89,7 +92,9 @@ def value(xp, frag: Fragment, link_value: Callable, fid: Optional[int] = None, c
     for name in read_fields(frag, fid, context):
         ref = getattr(frag, name)
         inputs[name] = BLACK if ref is None else link_value(ref)
-    return MEANINGS[frag.TYPE].value(xp, frag, inputs)
+    meaning = MEANINGS[frag.TYPE]
+    extra = meaning.scene_args(frag, fid, context) if meaning.scene_args else {}
+    return meaning.value(xp, frag, inputs, **extra)
 
 
 def constant_value(frag: Fragment, input_values: dict) -> Optional[tuple]:

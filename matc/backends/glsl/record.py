@@ -20,6 +20,7 @@ from matc.backends.glsl import scene
 from matc.backends.glsl.literals import float_literal, to_float32, vec3_literal
 from matc.backends.glsl.names import animation_uniform, bitmap_sampler, comment_text, layer_field
 from matc.semantics.lighting import point_light
+from matc.semantics.noise import UNTILED
 from matc.semantics.xp import SCALAR
 
 #: per kind of value: the GLSL declaration of its locals, and their names' prefix
@@ -345,10 +346,11 @@ class Recorder:
         fetched = self.bind(f"texelFetch({sampler}, ivec2({column.text}, {row.text}), 0)", "vec4")
         return self.leaf(f"{fetched.text}.{'xyzw'[channel]}")
 
-    def noise(self, base: str, x, y, z):
+    def noise(self, base: str, x, y, z, period: tuple = UNTILED):
         self.needs.helper("noise_at")
-        return self.bind(f"matc_noise_{base}({self.triple_text([self.value(c) for c in (x, y, z)])})",
-                         "float")
+        cells = ", ".join(str(int(p)) for p in period)
+        return self.bind(f"matc_noise_{base}({self.triple_text([self.value(c) for c in (x, y, z)])}, "
+                         f"ivec3({cells}))", "float")
 
     def animation(self, label: str):
         name = scene.declare_uniform(self.needs, animation_uniform(label), "vec3",

@@ -159,6 +159,14 @@ int matc_hash3(int i, int j, int k)
     return matc_perm[(matc_perm[(matc_perm[i & 255] + j) & 255] + k) & 255];
 }
 
+// noise.wrap_cell: cell i (-512 < i < 512) of an axis repeating every p
+// cells, in [0, p); the left operand of % is kept positive (GLSL leaves % of
+// a negative operand undefined).  p = 256 is the untiled lattice.
+int matc_wrap_cell(int i, int p)
+{
+    return (i + 512 * p) % p;
+}
+
 float matc_fade1(float t)
 {
     MATC_PRECISE float r = t * t * t * (t * (t * 6.0 - 15.0) + 10.0);
@@ -171,43 +179,47 @@ float matc_lerp1(float t, float a, float b)
     return r;
 }
 
-float matc_corner(ivec3 c, vec3 f, int di, int dj, int dk)
+float matc_corner(ivec3 c, vec3 f, int di, int dj, int dk, ivec3 period)
 {
-    int g = (matc_hash3(c.x + di, c.y + dj, c.z + dk) & 15) * 3;
+    int g = (matc_hash3(matc_wrap_cell(c.x + di, period.x), matc_wrap_cell(c.y + dj, period.y),
+                        matc_wrap_cell(c.z + dk, period.z)) & 15) * 3;
     MATC_PRECISE float r = float(matc_grad[g]) * (f.x - float(di))
                          + float(matc_grad[g + 1]) * (f.y - float(dj))
                          + float(matc_grad[g + 2]) * (f.z - float(dk));
     return r;
 }
 
-// Improved Perlin noise in [-1, 1], as noise.perlin; p already wrapped.
-float matc_perlin(vec3 p)
+// Improved Perlin noise in [-1, 1], as noise.perlin; p already wrapped; the
+// corners' cells repeat every period cells (256: untiled).
+float matc_perlin(vec3 p, ivec3 period)
 {
     vec3 fl = floor(p);
-    ivec3 c = ivec3(fl) & 255;      // noise._lattice: the cell, also for negative p
+    ivec3 c = ivec3(fl);            // noise._cells: the cell, unmasked; matc_corner wraps it
     MATC_PRECISE vec3 f = p - fl;
     float u = matc_fade1(f.x), v = matc_fade1(f.y), w = matc_fade1(f.z);
-    float x0 = matc_lerp1(u, matc_corner(c, f, 0, 0, 0), matc_corner(c, f, 1, 0, 0));
-    float x1 = matc_lerp1(u, matc_corner(c, f, 0, 1, 0), matc_corner(c, f, 1, 1, 0));
-    float x2 = matc_lerp1(u, matc_corner(c, f, 0, 0, 1), matc_corner(c, f, 1, 0, 1));
-    float x3 = matc_lerp1(u, matc_corner(c, f, 0, 1, 1), matc_corner(c, f, 1, 1, 1));
+    float x0 = matc_lerp1(u, matc_corner(c, f, 0, 0, 0, period), matc_corner(c, f, 1, 0, 0, period));
+    float x1 = matc_lerp1(u, matc_corner(c, f, 0, 1, 0, period), matc_corner(c, f, 1, 1, 0, period));
+    float x2 = matc_lerp1(u, matc_corner(c, f, 0, 0, 1, period), matc_corner(c, f, 1, 0, 1, period));
+    float x3 = matc_lerp1(u, matc_corner(c, f, 0, 1, 1, period), matc_corner(c, f, 1, 1, 1, period));
     float n = matc_lerp1(w, matc_lerp1(v, x0, x1), matc_lerp1(v, x2, x3));
     return clamp(n, -1.0, 1.0);
 }
 
 // Cell noise in [0, 1], as noise.point: the value of the nearest jittered
-// feature point of the 27 cells around p's (ties: the first, z then y then x).
-float matc_point(vec3 p)
+// feature point of the 27 cells around p's (ties: the first, z then y then x);
+// the cells repeat every period cells (256: untiled).
+float matc_point(vec3 p, ivec3 period)
 {
     vec3 fl = floor(p);
-    ivec3 c = ivec3(fl) & 255;
+    ivec3 c = ivec3(fl);
     MATC_PRECISE vec3 f = p - fl;
     float best = uintBitsToFloat(0x7f800000u);
     float value = 0.0;
     for (int dk = -1; dk <= 1; dk++)
         for (int dj = -1; dj <= 1; dj++)
             for (int di = -1; di <= 1; di++) {
-                int h = matc_hash3(c.x + di, c.y + dj, c.z + dk);
+                int h = matc_hash3(matc_wrap_cell(c.x + di, period.x), matc_wrap_cell(c.y + dj, period.y),
+                                   matc_wrap_cell(c.z + dk, period.z));
                 MATC_PRECISE vec3 d = (vec3(float(di), float(dj), float(dk))
                     + vec3(float(matc_perm[(h + matc_point_salt[0]) & 255]), float(matc_perm[(h + matc_point_salt[1]) & 255]),
                            float(matc_perm[(h + matc_point_salt[2]) & 255])) * matc_point_jitter_scale) - f;
@@ -220,20 +232,21 @@ float matc_point(vec3 p)
     return clamp(value, 0.0, 1.0);
 }
 
-// xp.noise: the lattice walks at p, wrapped onto their period; NaN where a
-// coordinate is not finite (there is no lattice cell).
-float matc_noise_perlin(vec3 p)
+// xp.noise: the lattice walks at p, wrapped onto their period, the cells
+// repeating every period cells; NaN where a coordinate is not finite (there
+// is no lattice cell).
+float matc_noise_perlin(vec3 p, ivec3 period)
 {
     if (any(isnan(p)) || any(isinf(p)))
         return uintBitsToFloat(0x7fc00000u);
-    return matc_perlin(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
+    return matc_perlin(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)), period);
 }
 
-float matc_noise_point(vec3 p)
+float matc_noise_point(vec3 p, ivec3 period)
 {
     if (any(isnan(p)) || any(isinf(p)))
         return uintBitsToFloat(0x7fc00000u);
-    return matc_point(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)));
+    return matc_point(vec3(matc_wrap(p.x), matc_wrap(p.y), matc_wrap(p.z)), period);
 }
 
 vec3 matc_every_fragment_color_front(MatcSurface s)
@@ -935,7 +948,7 @@ vec3 matc_every_fragment_displacement_front(MatcSurface s)
     MATC_PRECISE float s2 = s.layer_vertex.y * 3.0;
     MATC_PRECISE float s3 = s.layer_vertex.z * 3.0;
     MATC_PRECISE vec3 t4 = vec3(s1, s2, s3);
-    MATC_PRECISE float s5 = matc_noise_perlin(t4);
+    MATC_PRECISE float s5 = matc_noise_perlin(t4, ivec3(256, 256, 256));
     MATC_PRECISE float s6 = s5 * 0.5;
     MATC_PRECISE float s7 = s6 + 0.5;
     MATC_PRECISE vec3 t8 = vec3(s7, s7, s7);   // n0
@@ -956,7 +969,7 @@ vec3 matc_every_fragment_audio_front(MatcSurface s)
     MATC_PRECISE float s2 = t1.x * 5.0;
     MATC_PRECISE float s3 = t1.y * 5.0;
     MATC_PRECISE vec3 t4 = vec3(s2, s3, 0.0);
-    MATC_PRECISE float s5 = matc_noise_perlin(t4);
+    MATC_PRECISE float s5 = matc_noise_perlin(t4, ivec3(256, 256, 256));
     MATC_PRECISE vec3 t6 = vec3(s5, s5, s5);   // n1
     return t6;
 }

@@ -12,3 +12,11 @@ int matc_hash3(int i, int j, int k)
 {
     return matc_perm[(matc_perm[(matc_perm[i & 255] + j) & 255] + k) & 255];
 }
+
+// noise.wrap_cell: cell i (-512 < i < 512) of an axis repeating every p
+// cells, in [0, p); the left operand of % is kept positive (GLSL leaves % of
+// a negative operand undefined).  p = 256 is the untiled lattice.
+int matc_wrap_cell(int i, int p)
+{
+    return (i + 512 * p) % p;
+}
