@@ -113,6 +113,8 @@ CODES: dict[str, Code] = {c.code: c for c in (
     Code("E702", "bad-scene", _E, "A scene file that is not JSON or does not follow matc-scene.schema.json.", TROUBLE),
     Code("E703", "bad-image", _E, "An image (texture bitmap, environment) that cannot be read.", TROUBLE),
     Code("N704", "scene-dropped", _N, "What a scene file made matc drop: outputs or sides the scene does not render, alternative paths it does not take."),
+    Code("W710", "cannot-tile", _W, "A fragment whose value over the bake plane does not repeat across the wrap (matc bake --tileable): a non-linear function of u or v, a point light, a bitmap mapped a fractional number of times; the bake goes on without tiling there."),
+    Code("W711", "tile-adjusted", _W, "A noise that matc bake --tileable made periodic by scaling its input to a whole number of lattice cells, or with a shorter period than the texture spans."),
     # the command line
     Code("E900", "io-error", _E, "An output file cannot be written.", TROUBLE),
     Code("E901", "usage", _E, "The command line asks for something matc cannot do.", TROUBLE),

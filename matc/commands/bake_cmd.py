@@ -69,12 +69,15 @@ class _Progress:
 @click.option("--view", metavar="X,Y,Z", help="Direction from the plane to the viewer (default 0,0,1).")
 @click.option("--alternative", type=click.Choice(["a", "b"]), help="Which path every alternative takes (default a).")
 @click.option("--time", "time_", type=FINITE, help="The value of animation fragments (default 0).")
+@click.option("--tileable", is_flag=True,
+              help="Opposite edges meet: noise over u and v becomes periodic (W710 names what cannot tile).")
 @click.option("--shrink-constant", is_flag=True, help="Write a bake whose pixels are all equal as 1x1.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no notes.")
 @click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True)
 @color_option
 def command(file, out, material, label, side, size, samples, precision, fmt, engine, scene, layers, bitmaps,
-            lights, environment, normal, view, alternative, time_, shrink_constant, quiet, input_format, color):
+            lights, environment, normal, view, alternative, time_, shrink_constant, quiet, input_format, color,
+            tileable):
     """Bake FILE's material to a texture: its OUTPUT on the bake plane (the unit
     square, u right, v up, viewed head-on), lit by the bake context.
 
@@ -84,7 +87,8 @@ def command(file, out, material, label, side, size, samples, precision, fmt, eng
     from matc.runtime.bake import BakeSettings
     width, height = size
     settings = BakeSettings(output=label, side=side, width=width, height=height, samples=samples,
-                            precision=precision, format=fmt, engine=engine, shrink_constant=shrink_constant)
+                            precision=precision, format=fmt, engine=engine, shrink_constant=shrink_constant,
+                            tileable=tileable)
     options = api.ContextOptions(scene=scene, layers=layers, bitmaps=bitmaps, lights=lights,
                                  environment=environment, time=time_, alternative=alternative)
     bar = _Progress(not quiet and sys.stderr.isatty(), f"{width}x{height}")

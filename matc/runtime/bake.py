@@ -80,6 +80,7 @@ class BakeSettings:
     format: str = "half"            # EXR pixel type; PNG is always 8-bit
     engine: str = "numpy"
     shrink_constant: bool = False
+    tileable: bool = False          # opposite edges meet: noise made periodic (matc.passes.tiling)
 
     @property
     def dtype(self):

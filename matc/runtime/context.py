@@ -83,6 +83,9 @@ class BakeContext:
     alternatives: Mapping = field(default_factory=dict)  # ... or per fragment id / binding name
     time: float = 0.0
     animations: Mapping[str, Vec3] = field(default_factory=dict)   # label -> value
+    #: noise fragment id -> matc.semantics.noise.Tiling: the bake plane wraps
+    #: (matc bake --tileable; matc.passes.tiling decides them for the material baked)
+    noise_tiling: Mapping[int, object] = field(default_factory=dict)
 
     def replace(self, **changes) -> "BakeContext":
         return dataclasses.replace(self, **changes)
@@ -113,6 +116,8 @@ class BakeContext:
             "alternative": self.alternative,
             "alternatives": {str(k): v for k, v in sorted(self.alternatives.items(), key=lambda kv: str(kv[0]))},
             "time": self.time, "animations": {k: list(v) for k, v in sorted(self.animations.items())},
+            **({"noise_tiling": {str(k): {"period": list(t.period), "scale": list(t.scale)}
+                                 for k, t in sorted(self.noise_tiling.items())}} if self.noise_tiling else {}),
         }
 
 

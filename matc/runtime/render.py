@@ -182,6 +182,18 @@ class BakeJob:
     source_sha256: Optional[str]
 
 
+def tile_context(material, settings, context, diags: list):
+    """``context`` with the bake plane wrapped for ``material``'s output side:
+    its noise made periodic (matc.passes.tiling); W710 for what cannot tile and
+    W711 for what was adjusted go into ``diags``."""
+    from matc.passes.tiling import analyse_tiling
+    from matc.runtime.evaluate import output_root
+    found = analyse_tiling(material, output_root(material, settings.output, settings.side), settings.side,
+                           context)
+    diags.extend(found.diagnostics)
+    return context.replace(noise_tiling=found.noise)
+
+
 def prepare_bake(source, out: Optional[str] = None, *, settings=None, material: Optional[str] = None,
                  context: Optional[ContextOptions] = None, normal: Optional[str] = None,
                  view: Optional[str] = None, input_format: Optional[str] = None) -> tuple[Baked, Optional[BakeJob]]:
@@ -222,6 +234,8 @@ def prepare_bake(source, out: Optional[str] = None, *, settings=None, material: 
         if missing:
             got.diagnostics.extend(missing)
             return got, None
+        if settings.tileable:
+            ctx = tile_context(mat, settings, ctx, got.diagnostics)
         return got, BakeJob(mat, settings, ctx, _sha256(source) if out is not None else None)
     except MatcError as e:
         got.diagnostics.extend(e.diagnostics)
