@@ -212,9 +212,10 @@ def test_looking_for_gl_prints_nothing_when_the_driver_fails(tmp_path):
 # --------------------------------------------------------------------------- the faster numpy Perlin
 
 
-def _perlin_reference(x, y, z, dtype=np.float64):
+def _perlin_reference(x, y, z, dtype=np.float64, period=noise.UNTILED):
     """Perlin noise as matc 0.1 wrote it (the textbook form): the fast one must
-    give these bits."""
+    give these bits.  Untiled only."""
+    assert tuple(period) == noise.UNTILED
     P, _lattice, _fade, _lerp = noise._PERM2, noise._lattice, noise._fade, noise._lerp
     dtype = np.dtype(dtype)
     with np.errstate(all="ignore"):

@@ -76,7 +76,7 @@ class _Shape:
     __rmul__ = __mul__
 
     def _compare(self, o):
-        return combine(self, o, what="a comparison of")
+        return combine(self, o)
 
     __lt__ = __le__ = __gt__ = __ge__ = __eq__ = __ne__ = _compare
     __and__ = __rand__ = _compare
@@ -130,7 +130,7 @@ def _broken(why: str) -> Broken:
     return Broken(((None, why),))
 
 
-def combine(*args, what: str = "a non-linear function of", scalar=None):
+def combine(*args, scalar=None):
     """The shape of a function of ``args`` that is not linear: constant (its
     value ``scalar()``) when they all are, Broken when one is or one is affine,
     else PERIODIC."""
@@ -140,7 +140,7 @@ def combine(*args, what: str = "a non-linear function of", scalar=None):
     causes = tuple(c for a in shapes if isinstance(a, Broken) for c in a.causes)
     for a in shapes:
         if isinstance(a, Affine):
-            causes += ((None, f"it takes {what} {a.text()}"),)
+            causes += ((None, f"it is a non-linear function of {a.text()}"),)
     return Broken(causes) if causes else PERIODIC
 
 
@@ -172,17 +172,17 @@ def _mul(a, b):
         return _scale(a, float(b))
     if isinstance(b, Affine) and not isinstance(a, _Shape):
         return _scale(b, float(a))
-    return combine(a, b, what="a product of")
+    return combine(a, b)
 
 
 # --------------------------------------------------------------------------- the namespace
 
 
-def _pure(name: str, what: str):
-    fn = getattr(SCALAR, name, None)
+def _pure(name: str):
+    fn = getattr(SCALAR, name)
 
     def method(self, *args):
-        return combine(*args, what=what, scalar=(lambda: fn(*args)) if fn else None)
+        return combine(*args, scalar=lambda: fn(*args))
     method.__name__ = name
     return method
 
@@ -205,27 +205,27 @@ class ShapeMath:
     def div(self, a, b):
         if isinstance(a, Affine) and not isinstance(b, _Shape) and b != 0.0:
             return _scale(a, 1.0 / float(b))
-        return combine(a, b, what="a quotient of", scalar=lambda: SCALAR.div(a, b))
+        return combine(a, b, scalar=lambda: SCALAR.div(a, b))
 
-    minimum = _pure("minimum", "a minimum of")
-    maximum = _pure("maximum", "a maximum of")
-    relu = _pure("relu", "a clamp at 0 of")
-    sqrt = _pure("sqrt", "a square root of")
-    isnan = _pure("isnan", "a test of")
+    minimum = _pure("minimum")
+    maximum = _pure("maximum")
+    relu = _pure("relu")
+    sqrt = _pure("sqrt")
+    isnan = _pure("isnan")
 
     @staticmethod
     def where(cond, a, b):
         if not isinstance(cond, _Shape):
             return SCALAR.where(cond, a, b)
-        return combine(cond, a, b, what="a choice by or between")
+        return combine(cond, a, b)
 
     @staticmethod
     def segment(v, positions):
-        return combine(v, what="a ramp over", scalar=lambda: SCALAR.segment(v, positions))
+        return combine(v, scalar=lambda: SCALAR.segment(v, positions))
 
     @staticmethod
     def take(seq, i):
-        return combine(i, what="a ramp over", scalar=lambda: seq[i])
+        return combine(i, scalar=lambda: seq[i])
 
     # -- the scene on the bake plane ---------------------------------------------
     def surface(self, name: str):
