@@ -70,9 +70,21 @@ def test_a_fractional_span_is_scaled_to_the_nearest_whole_number_with_a_warning(
     (t,) = a.noise.values()
     assert t.period == (6, 6, 256)
     assert t.scale[0] == pytest.approx(6 / 5.6) and t.scale[2] == 1.0
-    (d,) = {d.message: d for d in a.diagnostics if d.code == "W711" and "its x" in d.message}.values()
-    assert "5.6" in d.message and "span 6" in d.message and d.span is not None
+    (d,) = a.diagnostics
+    assert d.code == "W711" and "noise 'n'" in d.message and d.span is not None
+    assert "its x (5.6u) spans 5.6" in d.message and "its y (5.6v)" in d.message and "span 6" in d.message
     assert a.tiles
+
+
+def test_half_a_cell_rounds_up():
+    _, a = _analyse(_mat("    n = noise(perlin, uv * 2.5)\n    output color(front: n)"))
+    assert [t.period for t in a.noise.values()] == [(3, 3, 256)]
+
+
+def test_a_span_that_is_a_multiple_of_the_lattice_needs_no_wrap_and_a_tiny_one_is_constant():
+    for scale in ("512", "0.0000001"):
+        _, a = _analyse(_mat(f"    n = noise(perlin, uv * {scale})\n    output color(front: n)"))
+        assert a.noise == {} and a.diagnostics == ()
 
 
 def test_a_coordinate_outside_the_lattice_period_keeps_a_power_of_two():

@@ -93,7 +93,8 @@ class Affine(_Shape):
         return f"Affine({self.c!r}, {self.cu!r}, {self.cv!r}{', warped=True' if self.warped else ''})"
 
     def text(self) -> str:
-        terms = [f"{k:g}{n}" for k, n in ((self.cu, "u"), (self.cv, "v")) if k != 0.0]
+        terms = [f"{'' if k == 1.0 else '-' if k == -1.0 else f'{k:g}'}{n}"
+                 for k, n in ((self.cu, "u"), (self.cv, "v")) if k != 0.0]
         if self.c != 0.0:
             terms.append(f"{self.c:g}")
         if self.warped:
@@ -121,6 +122,8 @@ class Broken(_Shape):
 
 
 def _affine(c: float, cu: float, cv: float, warped: bool = False):
+    if not all(map(math.isfinite, (c, cu, cv))):
+        return PERIODIC                 # inf or NaN on the whole plane: nothing varies
     if cu != 0.0 or cv != 0.0:
         return Affine(c, cu, cv, warped)
     return PERIODIC if warped else c
@@ -128,6 +131,17 @@ def _affine(c: float, cu: float, cv: float, warped: bool = False):
 
 def _broken(why: str) -> Broken:
     return Broken(((None, why),))
+
+
+NONLINEAR = "it is a non-linear function of "
+
+
+def _reasons(whys) -> str:
+    """The reasons for one fragment, once each; non-linear functions of several
+    coordinates in one phrase."""
+    of = [w[len(NONLINEAR):] for w in whys if w.startswith(NONLINEAR)]
+    rest = [w for w in whys if not w.startswith(NONLINEAR)]
+    return "; ".join(([NONLINEAR + " and of ".join(of)] if of else []) + rest)
 
 
 def combine(*args, scalar=None):
@@ -140,7 +154,7 @@ def combine(*args, scalar=None):
     causes = tuple(c for a in shapes if isinstance(a, Broken) for c in a.causes)
     for a in shapes:
         if isinstance(a, Affine):
-            causes += ((None, f"it is a non-linear function of {a.text()}"),)
+            causes += ((None, f"{NONLINEAR}{a.text()}"),)
     return Broken(causes) if causes else PERIODIC
 
 
@@ -288,15 +302,18 @@ class AxisTiling:
 def axis_tiling(a: Affine, axis: str):
     """The period (and scale) of a noise axis whose coordinate is ``a``, or
     Broken when there is none."""
-    coeffs = [k for k in (a.cu, a.cv) if k != 0.0]
+    # a coefficient that is a whole 0 (below WHOLE) moves the noise by no more than rounding does
+    coeffs = [k for k in (a.cu, a.cv) if not (_whole(k) and round(k) == 0)]
     note = None
+    if not coeffs:
+        return AxisTiling(PERIOD, 1.0, None)
     if all(_whole(k) for k in coeffs):
         cells, scale = math.gcd(*(abs(round(k)) for k in coeffs)), 1.0
     elif len(coeffs) == 1:
         span = abs(coeffs[0])
-        cells = max(1, round(span))
+        cells = max(1, math.floor(span + 0.5))      # halves round up
         scale = cells / span
-        along = "u" if a.cu != 0.0 else "v"
+        along = "u" if coeffs[0] == a.cu else "v"
         note = (f"its {axis} ({a.text()}) spans {span:g} lattice cells across the texture in {along}, "
                 f"not a whole number; --tileable scales it by {scale:.6g} to span {cells}")
     else:
@@ -305,15 +322,15 @@ def axis_tiling(a: Affine, axis: str):
     corners = [a.c * scale + du * a.cu * scale + dv * a.cv * scale for du in (0, 1) for dv in (0, 1)]
     low, high = min(corners), max(corners)
     period = cells
-    if PERIOD % cells and (a.warped or not (-PERIOD < low and high < PERIOD)):
+    if cells % PERIOD == 0:
+        period = PERIOD                 # the lattice's own period already repeats
+    elif PERIOD % cells and (a.warped or not (-PERIOD < low and high < PERIOD)):
         period = math.gcd(cells, PERIOD)
         reach = ("adds a periodic term of unknown range" if a.warped else
                  f"reaches {low:g} to {high:g}, outside (-{PERIOD}, {PERIOD})")
         note = ((note + "; and ") if note else f"its {axis} ({a.text()}) spans {cells} lattice cells, but ") + (
             f"it {reach}, where only a period dividing {PERIOD} holds: the noise repeats every {period} "
             f"cells instead of {cells}")
-    elif cells % PERIOD == 0:
-        period = PERIOD
     return AxisTiling(period, scale, note)
 
 
@@ -401,8 +418,9 @@ def analyse_tiling(material: Material, root: int, side: str, context) -> TilingA
             out = (shape,) * 3
             if tiling is not None:
                 noise[fid] = tiling
-            notes.extend(diag("W711", f"{describe(fid, frag, material.ids_written)}: {w}", frag.span)
-                         for w in why)
+            if why:
+                notes.append(diag("W711", f"{describe(fid, frag, material.ids_written)}: {'; '.join(why)}",
+                                  frag.span))
         elif frag.TYPE == FragmentType.TEXTURE:
             out = (texture_shape(mapping),) * 3
         else:
@@ -416,7 +434,7 @@ def analyse_tiling(material: Material, root: int, side: str, context) -> TilingA
     for s in result:
         for fid, why in getattr(s, "causes", ()):
             whys.setdefault(fid, {}).setdefault(why, None)
-    broken = [diag("W710", f"{describe(fid, frags[fid], material.ids_written)} cannot tile: {'; '.join(why)}; "
+    broken = [diag("W710", f"{describe(fid, frags[fid], material.ids_written)} cannot tile: {_reasons(why)}; "
                            f"the bake's opposite edges will not meet", frags[fid].span)
               for fid, why in whys.items()]
     return TilingAnalysis(shapes, noise, tuple(broken + notes))
