@@ -141,6 +141,14 @@ def test_the_tiled_walk_with_the_lattice_period_is_the_untiled_noise_bit_for_bit
     assert np.array_equal(fast, tiled)
 
 
+def test_the_numpy_cells_are_wrap_cell_for_every_period():
+    from matc.semantics.noise import wrap_cell
+    c = np.arange(-300, 300)
+    for p in range(1, 257):
+        assert np.array_equal(noise._wrapped_cells(c, p, (-1, 0, 1))[1], wrap_cell(c + 1, p)), p
+        assert all(0 <= wrap_cell(int(i), p) < p for i in (-511, -257, 0, 511))
+
+
 @pytest.mark.parametrize("kind", [0, 1, 2, 3])
 @pytest.mark.parametrize("period", [(1, 1, 1), (5, 8, 3), (6, 256, 7), (256, 2, 256)])
 def test_tiled_noise_repeats_after_its_period_exactly(kind, period):

@@ -191,11 +191,19 @@ def _cells(c):
     return f.astype(np.intp), c - f
 
 
+def _wrapped_cells(c, period: int, steps) -> dict:
+    """{d: wrap_cell(c + d, period)} for each step d; for a power of two, the
+    same cells by a mask (two's complement), which numpy does faster than %."""
+    if period & (period - 1) == 0:
+        return {d: (c + d) & (period - 1) for d in steps}
+    return {d: wrap_cell(c + d, period) for d in steps}
+
+
 def _perlin_tiled(x, y, z, period, dtype) -> np.ndarray:
     """Perlin noise whose corner cells repeat with ``period`` (per axis)."""
     x, y, z, finite = _prepare(x, y, z, dtype)
     (cx, xf), (cy, yf), (cz, zf) = _cells(x), _cells(y), _cells(z)
-    cells = [tuple(wrap_cell(c + d, p) for d in (0, 1)) for c, p in zip((cx, cy, cz), period)]
+    cells = [_wrapped_cells(c, p, (0, 1)) for c, p in zip((cx, cy, cz), period)]
     u, v, w = _fade_fast(xf), _fade_fast(yf), _fade_fast(zf)
     one = dtype.type(1)
     fracs = ((xf, xf - one), (yf, yf - one), (zf, zf - one))
@@ -285,8 +293,7 @@ def point(x, y, z, dtype=np.float64, period: tuple = UNTILED) -> np.ndarray:
     with np.errstate(all="ignore"):
         x, y, z, finite = _prepare(x, y, z, dtype)
         (cx, xf), (cy, yf), (cz, zf) = _cells(x), _cells(y), _cells(z)
-        xi, yi, zi = ({d: wrap_cell(c + d, p) for d in (-1, 0, 1)}
-                      for c, p in zip((cx, cy, cz), tuple(period)))
+        xi, yi, zi = (_wrapped_cells(c, p, (-1, 0, 1)) for c, p in zip((cx, cy, cz), tuple(period)))
         jx, jy, jz, cellv = _point_tables(dtype)
         best = np.full(x.shape, np.inf, dtype=dtype)
         value = np.zeros(x.shape, dtype=dtype)
