@@ -115,10 +115,12 @@ int matc_hash3(int i, int j, int k)
 
 // noise.wrap_cell: cell i (-512 < i < 512) of an axis repeating every p
 // cells, in [0, p); the left operand of % is kept positive (GLSL leaves % of
-// a negative operand undefined).  p = 256 is the untiled lattice.
+// a negative operand undefined).  p = 256 is the untiled lattice.  A power of
+// two masks instead (the same cell; the period is a literal, so compilers
+// keep one branch), as noise._wrapped_cells does.
 int matc_wrap_cell(int i, int p)
 {
-    return (i + 512 * p) % p;
+    return (p & (p - 1)) == 0 ? i & (p - 1) : (i + 512 * p) % p;
 }
 
 float matc_fade1(float t)
