@@ -25,8 +25,9 @@ matc.semantics.noise.Tiling): per lattice axis whose coordinate is
 numbers.  When only one of them is non-zero and it is not whole, the
 coordinate is scaled to the nearest whole number of cells (at least 1) and
 W711 says by how much.  A period that does not divide the lattice's 256 holds
-only inside (-256, 256); where the coordinate leaves that range the period is
-the largest power of two dividing it (W711 again).  Anything else (non-whole
+only inside (-256, 256); where the coordinate leaves that range (or adds a
+periodic term, whose range is not known) the period is the largest power of
+two dividing it (W711 again).  A span that is a multiple of 256 needs no wrap.  Anything else (non-whole
 in both u and v) cannot tile: W710, as for every fragment whose value reaches
 the output Broken.  The bake happens either way.
 """
