@@ -88,6 +88,8 @@ class _Progress:
 @click.option("--view", metavar="X,Y,Z", help="Direction from the plane to the viewer (default 0,0,1).")
 @click.option("--alternative", type=click.Choice(["a", "b"]), help="Which path every alternative takes (default a).")
 @click.option("--time", "time_", type=FINITE, help="The value of animation fragments (default 0).")
+@click.option("--tileable", is_flag=True,
+              help="Opposite edges meet: noise over u and v becomes periodic (W720 names what cannot tile).")
 @click.option("--shrink-constant", is_flag=True, help="Write a bake whose pixels are all equal as 1x1.")
 @click.option("--gltf", "gltf", type=click.Path(dir_okay=False), metavar="FILE.gltf|FILE.glb",
               help="Also write a glTF 2.0 asset: a quad carrying the set (albedo, normal) as its material; "
@@ -102,7 +104,7 @@ class _Progress:
 @color_option
 def command(file, out, materials, label, maps, normal_strength, normal_convention, height_range, side, size,
             samples, precision, fmt, engine, scene, layers, bitmaps, lights, environment, normal, view, alternative,
-            time_, shrink_constant, gltf, mtlx, quiet, report, input_format, color):
+            time_, tileable, shrink_constant, gltf, mtlx, quiet, report, input_format, color):
     """Bake FILE's material to a texture: its OUTPUT on the bake plane (the unit
     square, u right, v up, viewed head-on), lit by the bake context; or, with
     --map, a texture set of maps from one evaluation.
@@ -121,7 +123,8 @@ def command(file, out, materials, label, maps, normal_strength, normal_conventio
     if not maps and not packages and len(materials) > 1:
         raise click.UsageError("several --material need --map (a texture set with {material} in -o)")
     settings = BakeSettings(output=label, side=side, width=width, height=height, samples=samples,
-                            precision=precision, format=fmt, engine=engine, shrink_constant=shrink_constant)
+                            precision=precision, format=fmt, engine=engine, shrink_constant=shrink_constant,
+                            tileable=tileable)
     options = api.ContextOptions(scene=scene, layers=layers, bitmaps=bitmaps, lights=lights,
                                  environment=environment, time=time_, alternative=alternative)
     bar = _Progress(not quiet and sys.stderr.isatty(), f"{width}x{height}")

@@ -81,6 +81,7 @@ class BakeSettings:
     engine: str = "numpy"
     shrink_constant: bool = False
     sampling: Optional[object] = None   # matc.runtime.sampling.SamplingChoice when samples were chosen by auto
+    tileable: bool = False          # opposite edges meet: noise made periodic (matc.passes.tiling)
 
     @property
     def dtype(self):

@@ -207,6 +207,8 @@ def bake_set(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: 
         meta = metadata(plan.material, dataclasses.replace(settings, output=m.name), plan.context, source_sha256,
                         ENGINE_NOTE)
         meta.update({"matc:map": m.name, "matc:role": m.role})
+        if plan.tiles is not None:
+            meta["matc:tileable"] = "true" if plan.tiles else "false"
         if m.kind == "normal":
             meta.update(normal_metadata(options))
         sinks[m.name] = _Sink(MapEncoding(settings.format, m.channels, m.role), meta)

@@ -84,6 +84,7 @@ class SetPlan:
     context: BakeContext        # the bake context, with the copied alternatives' choices
     maps: tuple                 # PlannedMap, in the order asked for
     warnings: tuple = ()        # diagnostics (W710: albedo of a material that is not separable)
+    tiles: Optional[bool] = None  # a --tileable bake: whether every map tiles (None: not asked)
 
     @property
     def roots(self) -> list:

@@ -183,6 +183,18 @@ class BakeJob:
     source_sha256: Optional[str]
 
 
+def tile_context(material, settings, context, diags: list):
+    """``context`` with the bake plane wrapped for ``material``'s output side:
+    its noise made periodic (matc.passes.tiling); W720 for what cannot tile and
+    W721 for what was adjusted go into ``diags``."""
+    from matc.passes.tiling import analyse_tiling
+    from matc.runtime.evaluate import output_root
+    found = analyse_tiling(material, output_root(material, settings.output, settings.side), settings.side,
+                           context)
+    diags.extend(found.diagnostics)
+    return context.replace(noise_tiling=found.noise)
+
+
 def prepare_bake(source, out: Optional[str] = None, *, settings=None, material: Optional[str] = None,
                  context: Optional[ContextOptions] = None, normal: Optional[str] = None,
                  view: Optional[str] = None, input_format: Optional[str] = None) -> tuple[Baked, Optional[BakeJob]]:
@@ -224,6 +236,8 @@ def prepare_bake(source, out: Optional[str] = None, *, settings=None, material: 
         if missing:
             got.diagnostics.extend(missing)
             return got, None
+        if settings.tileable:
+            ctx = tile_context(mat, settings, ctx, got.diagnostics)
         if auto:
             settings = choose_samples(mat, settings, ctx, kind)
             got.sampling = settings.sampling

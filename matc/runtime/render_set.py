@@ -120,6 +120,23 @@ def _directories_exist(paths) -> None:
             raise write_error(path, f"its directory {display(parent)} does not exist")
 
 
+def tile_plan(plan, settings, diags: list):
+    """``plan`` with its bake plane wrapped (matc.passes.tiling): every map's
+    noise periodic; W720 and W721, once each, go into ``diags``.  Whether the
+    set tiles is recorded in its maps' metadata (bake_set)."""
+    from matc.passes.tiling import analyse_tiling
+    noise: dict = {}
+    found: list = []
+    roots = plan.roots + ([plan.slope_root] if plan.slope_root is not None else [])
+    for root in dict.fromkeys(roots):
+        a = analyse_tiling(plan.material, root, settings.side, plan.context)
+        noise.update(a.noise)
+        found.extend(d for d in a.diagnostics if d not in found)
+    diags.extend(found)
+    return dataclasses.replace(plan, context=plan.context.replace(noise_tiling=noise),
+                               tiles=not any(d.code == "W720" for d in found))
+
+
 def set_samples(plan, settings, paths: Optional[dict]):
     """``settings`` with the samples --samples auto chooses for ``plan``: the
     most that any of its maps needs in its own file's encoding."""
@@ -216,6 +233,8 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
                 got.diagnostics.extend(missing)
                 return got
             got.diagnostics.extend(plan.warnings)
+            if settings.tileable:
+                plan = tile_plan(plan, settings, got.diagnostics)
             plans.append((mat, plan))
         sha = _sha256(source) if pattern is not None else None
         written = []
