@@ -13,6 +13,7 @@ from matc.frontend.loader import load_source
 from matc.runtime import bake
 from matc.runtime.bake import BakeSettings, bake_array, bake_to_file, metadata
 from matc.runtime.context import BakeContext
+from matc.runtime.image_files import ImageWriter
 
 SOURCE = '''material m {
     n = noise(perlin, geometry("map_u", "map_v", "") * 8)
@@ -36,7 +37,8 @@ def serial_file(path, m, settings, kind, engine):
     """The file as one thread writes it: all the pixels, then the write."""
     px = bake_array(m, settings)
     meta = metadata(m, settings, BakeContext(), None, engine)
-    w = bake._Writer(str(path), str(path), kind, settings, settings.width, settings.height, meta)
+    w = ImageWriter(str(path), str(path), bake.encoding_of(settings, kind), settings.channels, settings.width,
+                    settings.height, meta)
     for y0 in range(0, settings.height, 3):
         w.write(y0, min(settings.height, y0 + 3), px[y0:y0 + 3])
     w.close()
@@ -54,7 +56,7 @@ def test_the_file_holds_the_bytes_of_a_serial_write(tmp_path, ext):
 
 
 def test_a_write_error_on_the_writer_thread_reaches_the_caller(tmp_path, monkeypatch):
-    real = bake._Writer.write
+    real = ImageWriter.write
     on = []
 
     def failing(self, y0, y1, px):
@@ -63,7 +65,7 @@ def test_a_write_error_on_the_writer_thread_reaches_the_caller(tmp_path, monkeyp
             raise MatcError([bake.diag("E900", "no space left on the device")])
         real(self, y0, y1, px)
 
-    monkeypatch.setattr(bake._Writer, "write", failing)
+    monkeypatch.setattr(ImageWriter, "write", failing)
     with pytest.raises(MatcError) as e:
         bake_to_file(material(), BakeSettings(width=8, height=16), str(tmp_path / "m.exr"), band_points=8)
     assert e.value.diagnostics[0].message == "no space left on the device"

@@ -19,6 +19,7 @@ from click.testing import CliRunner
 from matc.runtime import bake
 
 from matc.runtime import engines
+from matc.runtime import image_files
 
 from matc.runtime import noise
 from matc.runtime.bake import BakeSettings, bake_array, bake_to_file, resolve_engine
@@ -144,7 +145,7 @@ def test_the_file_names_the_engine_that_baked_it(tmp_path, monkeypatch):
 
 def test_a_failing_write_is_reported_and_leaves_no_file(tmp_path, monkeypatch):
     calls = []
-    real = bake._Writer.write
+    real = image_files.ImageWriter.write
 
     def failing(self, y0, y1, px):
         calls.append(y0)
@@ -152,7 +153,7 @@ def test_a_failing_write_is_reported_and_leaves_no_file(tmp_path, monkeypatch):
             raise MatcError([bake.diag("E900", "disk full")])
         real(self, y0, y1, px)
 
-    monkeypatch.setattr(bake._Writer, "write", failing)
+    monkeypatch.setattr(image_files.ImageWriter, "write", failing)
     out = tmp_path / "m.exr"
     with pytest.raises(MatcError) as e:
         bake_to_file(material(), BakeSettings(width=16, height=16), str(out), band_points=16)

@@ -28,18 +28,15 @@ driver answers and the bake is float32, numpy otherwise.
 
 Outputs: colour bakes have channels R, G, B; a displacement bake is one
 channel Y holding ``(R + G + B) / 3`` (the published text's distance,
-computed as ((R + G) + B) / 3 in the bake's precision).  EXR files are half or
-float, zip-compressed (lossless), with metadata ``matc:source_sha256``,
-``matc:material``, ``matc:version``, ``matc:settings`` (JSON, the engine as
-asked) and ``matc:engine`` (the engine that baked it).  PNG files
-are 8-bit: colour through the sRGB transfer function, displacement linear,
-both clipped to [0, 1], NaN written as 0.
+computed as ((R + G) + B) / 3 in the bake's precision).  How each file
+stores them, and the attributes it carries (``matc:source_sha256``,
+``matc:material``, ``matc:version``, ``matc:settings``, ``matc:engine``, the
+colour space), is matc.runtime.image_files's to decide.
 """
 from __future__ import annotations
 
 import dataclasses
 import functools
-import json
 import os
 import time
 from dataclasses import dataclass
@@ -47,13 +44,12 @@ from typing import Callable, Iterator, Optional
 
 import numpy as np
 
-from matc import __version__
-
 from matc.runtime import engines
-from matc.system.atomic import atomic_path, write_error
+from matc.system.atomic import atomic_path
 from matc.runtime.context import BakeContext
 from matc.diagnostics import MatcError, diag
-from matc.display import display, json_safe
+from matc.display import display
+from matc.runtime.image_files import Encoding, ImageWriter, choose_encoding, file_kind, metadata
 from matc.runtime.evaluate import evaluate, image_size_problems, plane_points, sample_offsets
 from matc.ir.fragments import Material
 
@@ -84,6 +80,11 @@ class BakeSettings:
     @property
     def dtype(self):
         return PRECISIONS[self.precision]
+
+    @property
+    def role(self) -> str:
+        """The map's role (image_files.ROLES): a height is data, linear in every file."""
+        return "data" if self.output == "displacement" else "color"
 
     @property
     def channels(self) -> tuple[str, ...]:
@@ -369,95 +370,20 @@ class _Constancy:
 # --------------------------------------------------------------------------- files
 
 
-def srgb_encode(x: np.ndarray) -> np.ndarray:
-    """Linear [0, 1] -> sRGB-encoded [0, 1] (IEC 61966-2-1); NaN -> 0."""
-    with np.errstate(all="ignore"):
-        x = np.nan_to_num(np.asarray(x, dtype=np.float64), nan=0.0)
-        x = np.clip(x, 0.0, 1.0)
-        return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
-
-
-def to_png_bytes(px: np.ndarray, settings: BakeSettings) -> np.ndarray:
-    with np.errstate(all="ignore"):
-        if settings.output == "displacement":
-            v = np.clip(np.nan_to_num(px.astype(np.float64), nan=0.0), 0.0, 1.0)
-        else:
-            v = srgb_encode(px)
-        return np.floor(v * 255.0 + 0.5).astype(np.uint8)
-
-
-def file_kind(path: str) -> str:
-    low = path.lower()
-    if low.endswith(".exr"):
-        return "exr"
-    if low.endswith(".png"):
-        return "png"
-    raise MatcError([diag("E901", f"cannot tell the image format of '{path}': the output must end in .exr or .png")])
-
-
-def metadata(material: Material, settings: BakeSettings, context: BakeContext,
-             source_sha256: Optional[str], engine: str = "") -> dict:
-    """The file's attributes; ``engine``: the engine that baked it (settings
-    hold the one asked for, which may be auto)."""
-    return {
-        "Software": f"matc {__version__}",
-        "matc:version": __version__,
-        "matc:material": material.name,
-        "matc:source_sha256": source_sha256 or "",
-        "matc:settings": json_safe(json.dumps({**settings.to_json(), "context": context.to_json()}, sort_keys=True)),
-        "matc:engine": engine or settings.engine,
-    }
-
-
-def _spec(kind, settings, width, height, meta):
-    import OpenImageIO as oiio
-    if kind == "png":
-        fmt = oiio.UINT8
-    else:
-        fmt = oiio.HALF if settings.format == "half" else oiio.FLOAT
-    spec = oiio.ImageSpec(width, height, len(settings.channels), fmt)
-    spec.channelnames = settings.channels
-    if kind == "exr":
-        spec.attribute("compression", "zip")
-    else:
-        spec.attribute("oiio:ColorSpace", "sRGB" if settings.output != "displacement" else "linear")
-    for k, v in meta.items():
-        spec.attribute(k, v)
-    spec.attribute("DateTime", "")      # OpenImageIO would stamp the time: bakes are deterministic
-    return spec
-
-
-class _Writer:
-    """Scanlines into ``tmp`` (the temporary file); errors name ``path``, the output."""
-
-    def __init__(self, tmp, path, kind, settings, width, height, meta):
-        import OpenImageIO as oiio
-        self.kind, self.settings, self.path = kind, settings, path
-        self.out = oiio.ImageOutput.create(tmp)
-        if self.out is None or not self.out.open(tmp, _spec(kind, settings, width, height, meta)):
-            msg = (self.out.geterror() if self.out is not None else oiio.geterror()) or "unknown error"
-            raise write_error(path, msg.strip())
-
-    def write(self, y0, y1, px):
-        data = to_png_bytes(px, self.settings) if self.kind == "png" else \
-            np.ascontiguousarray(px, dtype=np.float32)
-        if not self.out.write_scanlines(y0, y1, 0, data):
-            raise write_error(self.path, f"cannot write scanlines: {self.out.geterror().strip()}")
-
-    def close(self):
-        if not self.out.close():
-            raise write_error(self.path, f"cannot finish the image: {self.out.geterror().strip()}")
+def encoding_of(settings: BakeSettings, kind: str) -> Encoding:
+    """The encoding of a ``kind`` file of this bake (image_files.choose_encoding)."""
+    return choose_encoding(kind, settings.role, pixel_type=settings.format)
 
 
 class _Behind:
-    """A _Writer fed from a thread of its own: bands are handed over in order
+    """An ImageWriter fed from a thread of its own: bands are handed over in order
     and written while the engine computes the next ones (the GL engine's
     dispatch blocks the calling thread, so writing there would leave the
     write's CPU time serial; OpenImageIO releases the GIL while it encodes).
     At most ``depth`` bands wait, so memory stays bounded.  The writer's
     error is raised on the calling thread, at the next band or at finish."""
 
-    def __init__(self, writer: _Writer, depth: int = 2):
+    def __init__(self, writer: ImageWriter, depth: int = 2):
         import queue
         import threading
         self.writer = writer
@@ -529,7 +455,8 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
     # file goes on any exception and on SIGTERM, SIGINT and SIGHUP.
     try:
         with atomic_path(path) as tmp:
-            w = _Writer(tmp, path, kind, settings, settings.width, settings.height, meta)
+            encoding = encoding_of(settings, kind)
+            w = ImageWriter(tmp, path, encoding, settings.channels, settings.width, settings.height, meta)
             behind = _Behind(w)
             try:
                 for y0, y1, px in computed:
@@ -540,15 +467,15 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
                 behind.finish()
             except BaseException:
                 behind.abandon()
-                w.out.close()       # the file is discarded; its own errors do not matter
+                w.abandon()         # the file is discarded; its own errors do not matter
                 raise
             w.close()
             value = const.value()
             width, height = settings.width, settings.height
             if value is not None and settings.shrink_constant and (width, height) != (1, 1):
                 width = height = 1
-                w = _Writer(tmp, path, kind, settings, 1, 1, {**meta, "matc:shrunk_from":
-                                                              f"{settings.width}x{settings.height}"})
+                w = ImageWriter(tmp, path, encoding, settings.channels, 1, 1,
+                                {**meta, "matc:shrunk_from": f"{settings.width}x{settings.height}"})
                 w.write(0, 1, np.asarray(value, dtype=settings.dtype).reshape(1, 1, -1))
                 w.close()
     finally:

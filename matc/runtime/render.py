@@ -213,7 +213,8 @@ def prepare_bake(source, out: Optional[str] = None, *, settings=None, material: 
             ch["view"] = ctxmod.normalize(ctxmod.parse_numbers(view, 3, "--view"), "view direction")
         ctx = ctx.replace(**ch)
 
-        from matc.runtime.bake import check_settings, file_kind
+        from matc.runtime.bake import check_settings
+        from matc.runtime.image_files import file_kind
         from matc.runtime.evaluate import check_context
         check_settings(settings)
         if out is not None:
