@@ -154,7 +154,7 @@ def test_unknown_engine_and_bad_settings_are_usage_errors():
         with pytest.raises(MatcError):
             bake.check_settings(s)
     with pytest.raises(MatcError):
-        bake.file_kind("x.tiff")
+        bake.file_kind("x.jpg")
 
 
 # --------------------------------------------------------------------------- CLI
@@ -201,7 +201,7 @@ def test_cli_missing_bitmap_names_the_fix(files):
 
 def test_cli_exit_codes(files):
     m = str(files / "m.mat")
-    assert run("bake", m, "-o", str(files / "o.tif")).exit_code == 2
+    assert run("bake", m, "-o", str(files / "o.jpg")).exit_code == 2
     assert run("bake", m, "-o", str(files / "o.exr"), "--samples", "2").exit_code == 2
     assert run("bake", m, "-o", str(files / "o.exr"), "--size", "x").exit_code == 2
     assert run("bake", m, "-o", str(files / "o.exr"), "--layer", "oops").exit_code == 2
@@ -212,7 +212,7 @@ def test_cli_exit_codes(files):
     assert r.exit_code == 2 and "--material" in r.output
     assert run("bake", str(files / "two.mat"), "-m", "b", "-o", str(files / "o.exr"), "--size", "2").exit_code == 0
     assert run("bake", str(files / "nosuch.mat"), "-o", str(files / "o.exr")).exit_code == 2
-    assert not (files / "o.tif").exists()
+    assert not (files / "o.jpg").exists()
 
 
 def test_cli_context_options(files):

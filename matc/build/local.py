@@ -38,6 +38,17 @@ def _relative(root: str, path: str) -> str:
     return real
 
 
+def _pixel_type(options: dict, out: str):
+    """The manifest's format (EXR pixel type), for the outputs that have one."""
+    from matc.diagnostics import MatcError
+    from matc.runtime.image_files import PIXEL_TYPES, file_kind
+    fmt = options.get("format")
+    try:
+        return fmt if fmt in PIXEL_TYPES[file_kind(out)] else None
+    except MatcError:
+        return None         # the bake reports the extension
+
+
 def bake_request(target: Target, root: str):
     """matc.api.bake_texture's arguments for ``target``, paths made absolute."""
     from matc.runtime.bake import BakeSettings
@@ -45,7 +56,7 @@ def bake_request(target: Target, root: str):
     o = dict(target.options)
     settings = BakeSettings(output=target.map, side=o.get("side", "front"), width=target.width,
                             height=target.height, samples=o.get("samples", 1),
-                            precision=o.get("precision", "float32"), format=o.get("format", "half"),
+                            precision=o.get("precision", "float32"), format=_pixel_type(o, target.out),
                             engine=o.get("engine", "auto"), shrink_constant=o.get("shrink_constant", False))
     env = o.get("environment")
     if env and env.startswith("image:"):

@@ -1,4 +1,4 @@
-"""matc bake: a material's output baked to an EXR or PNG texture."""
+"""matc bake: a material's output baked to an EXR, PNG or TIFF texture."""
 from __future__ import annotations
 
 import sys
@@ -42,7 +42,8 @@ class _Progress:
                renamed=LABEL_RENAMES + (Renamed("--format", "--pixel-type", why="--format is a report's format"),))
 @click.argument("file", type=click.Path(allow_dash=True))
 @click.option("-o", "--output", "out", required=True, type=click.Path(dir_okay=False),
-              help="The texture to write: .exr (half/float, zip) or .png (8-bit).")
+              help="The texture to write: .exr (half/float), .png (8/16-bit), .tif/.tiff (8/16-bit or float) or "
+                   ".tx (a tiled, mip-mapped texture).")
 @click.option("-m", "--material", help="Which material of FILE (needed when it has several).")
 @click.option("--label", "label", default="color", show_default=True,
               help="Output label to bake: color, displacement (a one-channel height), or another label.")
@@ -52,8 +53,15 @@ class _Progress:
               help="Samples per pixel, a square (1, 4, 9, 16...): a stratified grid, box-filtered.")
 @click.option("--precision", type=click.Choice(["float32", "float64"]), default="float32", show_default=True,
               help="float32: fast path; float64: the reference path.")
-@click.option("--pixel-type", "fmt", type=click.Choice(["half", "float"]), default="half", show_default=True,
-              help="EXR pixel type.")
+@click.option("--pixel-type", "fmt", type=click.Choice(["half", "float"]),
+              help="Float pixels: .exr and .tx half (the default) or float; .tif float.")
+@click.option("--bits", type=click.Choice(["8", "16"]),
+              help="Integer pixels: .png 8 (the default) or 16; .tif 8 or 16 (the default).")
+@click.option("--compression", type=click.Choice(["zip", "piz", "dwaa", "none"]),
+              help="Lossless zip (the default), piz or none; dwaa is lossy.  .exr takes all four, .tif and .tx "
+                   "zip or none, .png none of them.")
+@click.option("--mipmap", is_flag=True,
+              help="A tiled, mip-mapped .exr, as engines and renderers stream (.tx always is).")
 @click.option("--engine", default="auto", show_default=True, help=_engines.help_text())
 @click.option("--scene", type=click.Path(dir_okay=False), help="A scene file (JSON): see matc-bake(1).")
 @click.option("--layer", "layers", multiple=True, metavar="NAME=SOURCE",
@@ -73,7 +81,7 @@ class _Progress:
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no notes.")
 @click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True)
 @color_option
-def command(file, out, material, label, side, size, samples, precision, fmt, engine, scene, layers, bitmaps,
+def command(file, out, material, label, side, size, samples, precision, fmt, bits, compression, mipmap, engine, scene, layers, bitmaps,
             lights, environment, normal, view, alternative, time_, shrink_constant, quiet, input_format, color):
     """Bake FILE's material to a texture: its OUTPUT on the bake plane (the unit
     square, u right, v up, viewed head-on), lit by the bake context.
@@ -84,7 +92,8 @@ def command(file, out, material, label, side, size, samples, precision, fmt, eng
     from matc.runtime.bake import BakeSettings
     width, height = size
     settings = BakeSettings(output=label, side=side, width=width, height=height, samples=samples,
-                            precision=precision, format=fmt, engine=engine, shrink_constant=shrink_constant)
+                            precision=precision, format=fmt, bits=int(bits) if bits else None,
+                            compression=compression, mipmap=mipmap, engine=engine, shrink_constant=shrink_constant)
     options = api.ContextOptions(scene=scene, layers=layers, bitmaps=bitmaps, lights=lights,
                                  environment=environment, time=time_, alternative=alternative)
     bar = _Progress(not quiet and sys.stderr.isatty(), f"{width}x{height}")

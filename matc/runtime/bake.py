@@ -73,7 +73,10 @@ class BakeSettings:
     height: int = 1024
     samples: int = 1
     precision: str = "float32"
-    format: str = "half"            # EXR pixel type; PNG is always 8-bit
+    format: Optional[str] = None    # pixel type: half or float (None: the file kind's default)
+    bits: Optional[int] = None      # integer files (PNG, TIFF): 8 or 16 (None: the kind's default)
+    compression: Optional[str] = None   # None: the kind's default (image_files.COMPRESSIONS)
+    mipmap: bool = False            # a tiled, mip-mapped texture (.exr; .tx always is)
     engine: str = "numpy"
     shrink_constant: bool = False
 
@@ -213,7 +216,7 @@ def check_settings(settings: BakeSettings) -> None:
     bad = image_size_problems(settings.width, settings.height, settings.samples)
     if settings.precision not in PRECISIONS:
         bad.append(f"precision must be float32 or float64, not '{settings.precision}'")
-    if settings.format not in FORMATS:
+    if settings.format is not None and settings.format not in FORMATS:
         bad.append(f"format must be half or float, not '{settings.format}'")
     if settings.side not in ("front", "back"):
         bad.append(f"side must be front or back, not '{settings.side}'")
@@ -372,7 +375,8 @@ class _Constancy:
 
 def encoding_of(settings: BakeSettings, kind: str) -> Encoding:
     """The encoding of a ``kind`` file of this bake (image_files.choose_encoding)."""
-    return choose_encoding(kind, settings.role, pixel_type=settings.format)
+    return choose_encoding(kind, settings.role, bits=settings.bits, pixel_type=settings.format,
+                           compression=settings.compression, mipmap=settings.mipmap)
 
 
 class _Behind:
@@ -436,7 +440,7 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
     yields them) computed elsewhere (matc build on a cluster) to write here."""
     context = context or BakeContext()
     check_settings(settings)
-    kind = file_kind(path)
+    encoding = encoding_of(settings, file_kind(path))
     t0 = time.perf_counter()
     if bands is None:
         eng = start_engine(material, settings, context)
@@ -455,7 +459,6 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
     # file goes on any exception and on SIGTERM, SIGINT and SIGHUP.
     try:
         with atomic_path(path) as tmp:
-            encoding = encoding_of(settings, kind)
             w = ImageWriter(tmp, path, encoding, settings.channels, settings.width, settings.height, meta)
             behind = _Behind(w)
             try:

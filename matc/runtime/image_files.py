@@ -22,35 +22,90 @@ from matc.system.atomic import write_error
 
 ROLES = ("color", "data")
 
+#: extension -> file kind; ".tx" is OpenImageIO's tiled, mip-mapped TIFF texture.
+KINDS = {".exr": "exr", ".png": "png", ".tif": "tiff", ".tiff": "tiff", ".tx": "tx"}
+
+#: What each kind may hold: bit depths of integer pixels, float pixel types,
+#: compressions (the first is the default), and the default pixel type.
+BITS = {"png": (8, 16), "tiff": (8, 16), "exr": (), "tx": ()}
+PIXEL_TYPES = {"png": (), "tiff": ("float",), "exr": ("half", "float"), "tx": ("half", "float")}
+COMPRESSIONS = {"png": (), "tiff": ("zip", "none"), "exr": ("zip", "piz", "dwaa", "none"), "tx": ("zip", "none")}
+DEFAULT_PIXEL_TYPE = {"png": "uint8", "tiff": "uint16", "exr": "half", "tx": "half"}
+MIPMAPPED = ("exr", "tx")           # kinds make_texture writes; .tx always is
+
+#: Rec.709 / sRGB primaries and the D65 white point, as EXR's chromaticities
+#: (red x, y, green x, y, blue x, y, white x, y).
+REC709_CHROMATICITIES = (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)
+
+#: oiio:ColorSpace names OpenImageIO's built-in config resolves (and writes as
+#: the PNG sRGB chunk, or gAMA 1.0 for linear).  PNG cannot say "raw data": OIIO
+#: reads a PNG with neither chunk as sRGB, so a PNG data map says linear.
+SRGB, LINEAR, RAW = "srgb_rec709_scene", "lin_rec709_scene", "Raw"
+
 
 @dataclass(frozen=True)
 class Encoding:
     """How one image file stores its pixels."""
-    kind: str                       # "exr" or "png"
-    role: str                       # "color" or "data"
-    pixel_type: str                 # OpenImageIO's name: "uint8", "half", "float"
-    compression: Optional[str]      # EXR: "zip"; None where the format has no choice
+    kind: str                       # "exr", "png", "tiff" or "tx" (KINDS)
+    role: str                       # "color" or "data" (ROLES)
+    pixel_type: str                 # OpenImageIO's name: "uint8", "uint16", "half", "float"
+    compression: Optional[str]      # None where the format has no choice (PNG)
+    mipmap: bool = False            # tiled and mip-mapped (OpenImageIO's make_texture)
+
+    @property
+    def integer(self) -> bool:
+        return self.pixel_type.startswith("uint")
 
     @property
     def srgb(self) -> bool:
-        """Whether the values are sRGB-encoded (colour in an integer file)."""
-        return self.role == "color" and self.pixel_type.startswith("uint")
+        """Whether the values are sRGB-encoded: a colour map in an integer file."""
+        return self.role == "color" and self.integer
+
+    @property
+    def color_space(self) -> str:
+        """The file's oiio:ColorSpace."""
+        if self.srgb:
+            return SRGB
+        return RAW if self.role == "data" and self.kind != "png" else LINEAR
 
 
 def file_kind(path: str) -> str:
     low = path.lower()
-    if low.endswith(".exr"):
-        return "exr"
-    if low.endswith(".png"):
-        return "png"
-    raise MatcError([diag("E901", f"cannot tell the image format of '{path}': the output must end in .exr or .png")])
+    for ext, kind in KINDS.items():
+        if low.endswith(ext):
+            return kind
+    *most, last = KINDS
+    raise MatcError([diag("E901", f"cannot tell the image format of '{path}': the output must end in "
+                                  f"{', '.join(most)} or {last}")])
 
 
-def choose_encoding(kind: str, role: str, *, pixel_type: Optional[str] = None) -> Encoding:
-    """The encoding of a ``kind`` file holding a ``role`` map; None: the kind's default."""
-    if kind == "png":
-        return Encoding("png", role, "uint8", None)
-    return Encoding("exr", role, pixel_type or "half", "zip")
+def _choice(what: str, value, allowed: tuple, kind: str) -> list:
+    if value is None or value in allowed:
+        return []
+    if not allowed:
+        return [f"{what} {value} does not apply to .{kind} files"]
+    return [f"{what} {value} is not one a .{kind} file takes ({', '.join(map(str, allowed))})"]
+
+
+def choose_encoding(kind: str, role: str, *, bits: Optional[int] = None, pixel_type: Optional[str] = None,
+                    compression: Optional[str] = None, mipmap: bool = False) -> Encoding:
+    """The encoding of a ``kind`` file holding a ``role`` map, from what was
+    asked (None: the kind's default).  A request the kind cannot honour, or
+    two that contradict each other, is E901 (a usage error), never ignored."""
+    if role not in ROLES:
+        raise ValueError(f"role must be one of {ROLES}, not {role!r}")
+    bad = _choice("--bits", bits, BITS[kind], kind) + _choice("--pixel-type", pixel_type, PIXEL_TYPES[kind], kind)
+    bad += _choice("--compression", compression, COMPRESSIONS[kind], kind)
+    if bits is not None and pixel_type is not None and not bad:
+        bad.append(f"--bits {bits} and --pixel-type {pixel_type} contradict each other (one is an integer, "
+                   "the other a float pixel)")
+    if mipmap and kind not in MIPMAPPED:
+        bad.append(f"--mipmap does not apply to .{kind} files (it writes .exr or .tx)")
+    if bad:
+        raise MatcError([diag("E901", m) for m in bad])
+    chosen = pixel_type or (f"uint{bits}" if bits else DEFAULT_PIXEL_TYPE[kind])
+    comp = compression or (COMPRESSIONS[kind][0] if COMPRESSIONS[kind] else None)
+    return Encoding(kind, role, chosen, comp, mipmap or kind == "tx")
 
 
 def srgb_encode(x: np.ndarray) -> np.ndarray:
@@ -64,14 +119,15 @@ def srgb_encode(x: np.ndarray) -> np.ndarray:
 def to_file_values(px: np.ndarray, encoding: Encoding) -> np.ndarray:
     """Linear pixels as the file stores them: integers clipped to [0, 1] (NaN
     as 0), sRGB-encoded for colour; floats as they are."""
-    if not encoding.pixel_type.startswith("uint"):
+    if not encoding.integer:
         return np.ascontiguousarray(px, dtype=np.float32)
+    top = 255.0 if encoding.pixel_type == "uint8" else 65535.0
     with np.errstate(all="ignore"):
         if encoding.srgb:
             v = srgb_encode(px)
         else:
             v = np.clip(np.nan_to_num(px.astype(np.float64), nan=0.0), 0.0, 1.0)
-        return np.floor(v * 255.0 + 0.5).astype(np.uint8)
+        return np.floor(v * top + 0.5).astype(np.dtype(encoding.pixel_type))
 
 
 def metadata(material, settings, context, source_sha256: Optional[str], engine: str = "") -> dict:
@@ -88,40 +144,73 @@ def metadata(material, settings, context, source_sha256: Optional[str], engine: 
 
 
 def image_spec(encoding: Encoding, channels: tuple, width: int, height: int, meta: dict):
+    """The ImageSpec of a file: pixels, compression, colour space, ``meta``."""
     import OpenImageIO as oiio
-    fmt = {"uint8": oiio.UINT8, "half": oiio.HALF, "float": oiio.FLOAT}[encoding.pixel_type]
-    spec = oiio.ImageSpec(width, height, len(channels), fmt)
+    spec = oiio.ImageSpec(width, height, len(channels), encoding.pixel_type)
     spec.channelnames = channels
+    spec.attribute("oiio:ColorSpace", encoding.color_space)
+    spec.attribute("matc:role", encoding.role)
     if encoding.compression is not None:
         spec.attribute("compression", encoding.compression)
-    if encoding.kind == "png":
-        spec.attribute("oiio:ColorSpace", "sRGB" if encoding.srgb else "linear")
+    if encoding.kind == "exr":
+        spec.attribute("chromaticities", oiio.TypeDesc("float[8]"), REC709_CHROMATICITIES)
     for k, v in meta.items():
         spec.attribute(k, v)
+    if encoding.kind in ("tiff", "tx"):
+        # TIFF keeps no attributes of its own names (nor a linear colour space):
+        # they go into its ImageDescription, as JSON.
+        said = {"oiio:ColorSpace": encoding.color_space, "matc:role": encoding.role, **meta}
+        spec.attribute("ImageDescription", json.dumps(said, sort_keys=True))
     spec.attribute("DateTime", "")      # OpenImageIO would stamp the time: bakes are deterministic
     return spec
 
 
 class ImageWriter:
-    """Scanlines into ``tmp`` (the temporary file); errors name ``path``, the output."""
+    """Scanlines into ``tmp`` (the temporary file); errors name ``path``, the
+    output.  A mip-mapped file is gathered in memory (make_texture needs the
+    whole image) and made at close."""
 
     def __init__(self, tmp: str, path: str, encoding: Encoding, channels: tuple, width: int, height: int,
                  meta: dict):
         import OpenImageIO as oiio
-        self.encoding, self.path = encoding, path
+        self.encoding, self.path, self.tmp = encoding, path, tmp
+        self.spec = image_spec(encoding, channels, width, height, meta)
+        if encoding.mipmap:
+            self.out = None
+            self.image = oiio.ImageBuf(self.spec)
+            return
         self.out = oiio.ImageOutput.create(tmp)
-        if self.out is None or not self.out.open(tmp, image_spec(encoding, channels, width, height, meta)):
+        if self.out is None or not self.out.open(tmp, self.spec):
             msg = (self.out.geterror() if self.out is not None else oiio.geterror()) or "unknown error"
             raise write_error(path, msg.strip())
 
     def write(self, y0: int, y1: int, px: np.ndarray):
-        if not self.out.write_scanlines(y0, y1, 0, to_file_values(px, self.encoding)):
+        values = to_file_values(px, self.encoding)
+        if self.out is None:
+            import OpenImageIO as oiio
+            roi = oiio.ROI(0, self.spec.width, y0, y1, 0, 1, 0, self.spec.nchannels)
+            if not self.image.set_pixels(roi, values):
+                raise write_error(self.path, f"cannot hold the pixels: {self.image.geterror().strip()}")
+        elif not self.out.write_scanlines(y0, y1, 0, values):
             raise write_error(self.path, f"cannot write scanlines: {self.out.geterror().strip()}")
 
     def close(self):
-        if not self.out.close():
+        if self.out is None:
+            self._make_texture()
+        elif not self.out.close():
             raise write_error(self.path, f"cannot finish the image: {self.out.geterror().strip()}")
+
+    def _make_texture(self):
+        import OpenImageIO as oiio
+        config = oiio.ImageSpec(self.spec)
+        config.attribute("fileformatname", "openexr" if self.encoding.kind == "exr" else "tiff")
+        config.attribute("maketx:filtername", "box")        # each level the mean of the one above
+        if self.encoding.kind == "tx" and self.encoding.pixel_type == "half":
+            config.attribute("tiff:half", 1)                # OpenImageIO writes half TIFF as float otherwise
+        if not oiio.ImageBufAlgo.make_texture(oiio.MakeTxTexture, self.image, self.tmp, config):
+            raise write_error(self.path, f"cannot make the texture: {oiio.geterror().strip()}")
 
     def abandon(self):
         """Close without checking: the file is being discarded."""
-        self.out.close()
+        if self.out is not None:
+            self.out.close()

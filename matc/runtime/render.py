@@ -213,12 +213,12 @@ def prepare_bake(source, out: Optional[str] = None, *, settings=None, material: 
             ch["view"] = ctxmod.normalize(ctxmod.parse_numbers(view, 3, "--view"), "view direction")
         ctx = ctx.replace(**ch)
 
-        from matc.runtime.bake import check_settings
+        from matc.runtime.bake import check_settings, encoding_of
         from matc.runtime.image_files import file_kind
         from matc.runtime.evaluate import check_context
         check_settings(settings)
         if out is not None:
-            file_kind(out)
+            encoding_of(settings, file_kind(out))      # a format/option combination that makes no sense
         missing = check_context(mat, settings.output, settings.side, ctx)
         if missing:
             got.diagnostics.extend(missing)

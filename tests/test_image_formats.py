@@ -1,0 +1,219 @@
+"""Image formats of a bake: PNG 8/16-bit, EXR half/float with its compressions,
+TIFF 8/16-bit and float, tiled mip-mapped EXR and .tx; combinations that make
+no sense are usage errors (exit 2), never ignored."""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+from click.testing import CliRunner
+
+from matc.cli import cli
+from matc.diagnostics import MatcError
+from matc.frontend.loader import load_source
+from matc.runtime.bake import BakeSettings, bake_array, bake_to_file
+from matc.runtime.image_files import choose_encoding, file_kind
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+MARBLE = os.path.join(ROOT, "stdlib_materials", "marble.mat")
+
+
+def marble():
+    with open(MARBLE) as f:
+        return load_source(f.read(), MARBLE).materials[0]
+
+
+def read(path, subimage=0, miplevel=0):
+    inp = oiio.ImageInput.open(str(path))
+    assert inp is not None, oiio.geterror()
+    assert inp.seek_subimage(subimage, miplevel)
+    spec = inp.spec()
+    px = inp.read_image(subimage, miplevel, 0, spec.nchannels, "float")
+    fmt = inp.format_name()
+    levels = 0
+    while inp.seek_subimage(0, levels):
+        levels += 1
+    inp.close()
+    return spec, px, fmt, levels
+
+
+@pytest.mark.parametrize("name, settings, want_format, want_type", [
+    ("a.png", {}, "png", "uint8"),
+    ("a.png", {"bits": 16}, "png", "uint16"),
+    ("a.tif", {}, "tiff", "uint16"),
+    ("a.tiff", {"bits": 8}, "tiff", "uint8"),
+    ("a.tif", {"format": "float"}, "tiff", "float"),
+    ("a.exr", {}, "openexr", "half"),
+    ("a.exr", {"format": "float"}, "openexr", "float"),
+])
+def test_each_format_writes_its_pixel_type(tmp_path, name, settings, want_format, want_type):
+    out = tmp_path / name
+    bake_to_file(marble(), BakeSettings(width=24, height=16, **settings), str(out))
+    spec, px, fmt, levels = read(out)
+    assert (fmt, str(spec.format), spec.width, spec.height, levels) == (want_format, want_type, 24, 16, 1)
+    assert spec.tile_width == 0                                 # scanlines
+
+
+@pytest.mark.parametrize("compression", ["zip", "piz", "dwaa", "none"])
+def test_exr_compression_is_what_was_asked(tmp_path, compression):
+    out = tmp_path / "c.exr"
+    s = BakeSettings(width=32, height=32, compression=compression)
+    bake_to_file(marble(), s, str(out))
+    spec, px, _, _ = read(out)
+    assert spec.get_string_attribute("compression") == compression
+    want = bake_array(marble(), s).astype(np.float16).astype(np.float32)
+    if compression == "dwaa":                                   # lossy, but close
+        assert np.abs(px - want).max() < 0.05
+    else:
+        assert np.array_equal(px, want)
+
+
+def test_exr_default_is_zip_and_the_compressions_make_different_files(tmp_path):
+    files = {}
+    for c in (None, "zip", "piz", "none"):
+        out = tmp_path / f"{c}.exr"
+        bake_to_file(marble(), BakeSettings(width=32, height=32, compression=c), str(out))
+        files[c] = out.read_bytes()
+    assert read(tmp_path / "None.exr")[0].get_string_attribute("compression") == "zip"
+    assert len({len(files["zip"]), len(files["piz"]), len(files["none"])}) == 3
+
+
+def test_sixteen_bit_png_height_has_many_levels_where_eight_bit_has_four(tmp_path):
+    """The issue's finding: marble's height (0 to 0.02) in an 8-bit PNG has 4
+    grey levels; 16-bit keeps hundreds."""
+    counts = {}
+    for bits in (8, 16):
+        out = tmp_path / f"h{bits}.png"
+        bake_to_file(marble(), BakeSettings(output="displacement", width=128, height=128, bits=bits), str(out))
+        spec, px, _, _ = read(out)
+        assert str(spec.format) == f"uint{bits}" and spec.nchannels == 1
+        counts[bits] = len(np.unique(px))
+    assert counts[8] <= 6 and counts[16] > 50 * counts[8]
+
+
+def test_sixteen_bit_values_are_the_rounded_linear_height(tmp_path):
+    out = tmp_path / "h.tif"
+    s = BakeSettings(output="displacement", width=16, height=16)
+    bake_to_file(marble(), s, str(out))
+    inp = oiio.ImageInput.open(str(out))
+    got = inp.read_image(0, 0, 0, 1, "uint16")
+    inp.close()
+    want = np.floor(np.clip(bake_array(marble(), s).astype(np.float64), 0, 1) * 65535 + 0.5)
+    assert np.array_equal(got.astype(np.float64), want)
+
+
+@pytest.mark.parametrize("name, settings, want_format, want_type", [
+    ("t.exr", {"mipmap": True}, "openexr", "half"),
+    ("t.exr", {"mipmap": True, "format": "float", "compression": "piz"}, "openexr", "float"),
+    ("t.tx", {}, "tiff", "half"),
+    ("t.tx", {"format": "float"}, "tiff", "float"),
+])
+def test_textures_are_tiled_and_mip_mapped(tmp_path, name, settings, want_format, want_type):
+    out = tmp_path / name
+    s = BakeSettings(width=64, height=32, **settings)
+    bake_to_file(marble(), s, str(out), source_sha256="cd" * 32)
+    spec, px, fmt, levels = read(out)
+    assert (fmt, str(spec.format)) == (want_format, want_type)
+    assert spec.tile_width > 0 and spec.tile_height > 0
+    assert levels == 7                                          # 64x32 down to 1x1
+    top = bake_array(marble(), s)
+    assert np.allclose(px, top, atol=1e-3)                      # level 0 is the bake
+    small, px1, _, _ = read(out, miplevel=1)
+    assert (small.width, small.height) == (32, 16)
+    box = top.reshape(16, 2, 32, 2, 3).mean(axis=(1, 3))
+    assert np.allclose(px1, box, atol=2e-3)                     # a box filter
+    assert os.listdir(tmp_path) == [name]                       # written through a temporary file
+
+
+def test_a_texture_is_deterministic_and_keeps_the_bake_metadata(tmp_path):
+    a, b = tmp_path / "a.exr", tmp_path / "b.exr"
+    for out in (a, b):
+        bake_to_file(marble(), BakeSettings(width=32, height=32, mipmap=True), str(out), source_sha256="ab" * 32)
+    assert a.read_bytes() == b.read_bytes()
+    spec = read(a)[0]
+    assert spec.get_string_attribute("matc:source_sha256") == "ab" * 32
+    assert spec.get_string_attribute("matc:material") == "marble"
+
+
+@pytest.mark.parametrize("kind, asked, words", [
+    ("png", {"pixel_type": "float"}, "--pixel-type float does not apply to .png"),
+    ("png", {"pixel_type": "half"}, "--pixel-type half does not apply to .png"),
+    ("png", {"compression": "zip"}, "--compression zip does not apply to .png"),
+    ("png", {"bits": 12}, "--bits 12 is not one a .png file takes (8, 16)"),
+    ("png", {"mipmap": True}, "--mipmap does not apply to .png"),
+    ("exr", {"bits": 16}, "--bits 16 does not apply to .exr"),
+    ("tiff", {"pixel_type": "half"}, "--pixel-type half is not one a .tiff file takes (float)"),
+    ("tiff", {"compression": "dwaa"}, "--compression dwaa is not one a .tiff file takes (zip, none)"),
+    ("tiff", {"bits": 16, "pixel_type": "float"}, "contradict"),
+    ("tiff", {"mipmap": True}, "--mipmap does not apply to .tiff"),
+    ("tx", {"bits": 8}, "--bits 8 does not apply to .tx"),
+    ("tx", {"compression": "piz"}, "--compression piz is not one a .tx file takes"),
+])
+def test_combinations_that_make_no_sense_are_usage_errors(kind, asked, words):
+    with pytest.raises(MatcError) as e:
+        choose_encoding(kind, "color", **asked)
+    d = e.value.diagnostics
+    assert [x.code for x in d] == ["E901"] and words in d[0].message
+
+
+def test_every_problem_of_one_request_is_reported():
+    with pytest.raises(MatcError) as e:
+        choose_encoding("png", "data", pixel_type="float", compression="piz")
+    assert len(e.value.diagnostics) == 2
+
+
+def test_defaults_of_each_kind():
+    got = {k: choose_encoding(k, "color") for k in ("png", "tiff", "exr", "tx")}
+    assert {k: (e.pixel_type, e.compression, e.mipmap) for k, e in got.items()} == {
+        "png": ("uint8", None, False), "tiff": ("uint16", "zip", False),
+        "exr": ("half", "zip", False), "tx": ("half", "zip", True)}
+
+
+def test_file_kinds_by_extension():
+    assert [file_kind(p) for p in ("a.EXR", "b.png", "c.tif", "d.TIFF", "e.tx")] == \
+        ["exr", "png", "tiff", "tiff", "tx"]
+    with pytest.raises(MatcError) as e:
+        file_kind("x.jpg")
+    assert ".tx" in e.value.diagnostics[0].message
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def run(*args):
+    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
+
+
+@pytest.mark.parametrize("out, options", [
+    ("a.png", ["--pixel-type", "float"]),
+    ("a.png", ["--compression", "zip"]),
+    ("a.exr", ["--bits", "16"]),
+    ("a.jpg", []),
+    ("a.png", ["--format", "half"]),            # the old spelling of --pixel-type is checked alike
+    ("a.tif", ["--compression", "piz"]),
+])
+def test_cli_refuses_nonsense_with_exit_2_and_writes_nothing(tmp_path, out, options):
+    r = run("bake", MARBLE, "-o", str(tmp_path / out), "--size", "8", *options)
+    assert r.exit_code == 2 and "E901" in r.output
+    assert "Traceback" not in r.output and os.listdir(tmp_path) == []
+
+
+def test_cli_writes_what_the_options_ask(tmp_path):
+    out = tmp_path / "h.tif"
+    r = run("bake", MARBLE, "-o", str(out), "--size", "8", "--label", "displacement", "--bits", "8")
+    assert r.exit_code == 0, r.output
+    assert str(read(out)[0].format) == "uint8"
+    out = tmp_path / "m.exr"
+    r = run("bake", MARBLE, "-o", str(out), "--size", "16", "--mipmap", "--compression", "piz",
+            "--format", "float")
+    assert r.exit_code == 0, r.output
+    spec, _, _, levels = read(out)
+    assert (str(spec.format), spec.get_string_attribute("compression"), levels) == ("float", "piz", 5)
+
+
+def test_cli_help_names_the_format_options():
+    r = run("bake", "--help")
+    for word in ("--bits", "--compression", "--pixel-type", "--mipmap", ".tif", ".tx", "dwaa"):
+        assert word in r.output
