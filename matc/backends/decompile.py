@@ -38,6 +38,7 @@ from matc.ir import fragments as ir
 from matc.ir import graph
 from matc.diagnostics import Diagnostic, diag
 from matc.display import display, unsafe
+from matc.srgb import linear_to_hex_channel
 from matc.frontend.builtins import BUILTINS, CANONICAL_WORDS, CONSTANT_NAMES, ENUM_WORDS
 
 MAX_INLINE_DEPTH = 6      # deeper expressions get an intermediate binding, for readability
@@ -69,11 +70,16 @@ def number_text(v: float) -> str:
     return repr(float(v))
 
 
-def _hex_channel(v: float) -> Optional[int]:
+def _linear_hex_channel(v: float) -> Optional[int]:
+    """The k with k / 255 exactly ``v`` (``linear(#rrggbb)``'s digits)."""
     if not (0.0 <= v <= 1.0) or math.copysign(1.0, v) < 0:
         return None
     k = round(v * 255)
     return k if same_float(k / 255.0, v) else None
+
+
+def _hex(ks) -> Optional[str]:
+    return "#" + "".join(f"{k:02x}" for k in ks) if all(k is not None for k in ks) else None
 
 
 def color_text(rgb: Sequence[float], as_fragment: bool) -> str:
@@ -84,9 +90,15 @@ def color_text(rgb: Sequence[float], as_fragment: bool) -> str:
         if not (as_fragment and r == -math.inf):
             return number_text(r)
     if not (same_float(r, g) and same_float(g, b)):
-        ks = [_hex_channel(c) for c in rgb]
-        if all(k is not None for k in ks):
-            return "#" + "".join(f"{k:02x}" for k in ks)
+        # A value some #rrggbb decodes to exactly is written so (sRGB digits);
+        # one whose channels are k / 255 as linear(#rrggbb); each reads back
+        # as the same doubles.
+        srgb = _hex([linear_to_hex_channel(c) for c in rgb])
+        if srgb is not None:
+            return srgb
+        linear = _hex([_linear_hex_channel(c) for c in rgb])
+        if linear is not None:
+            return f"linear({linear})"
     return f"rgb({number_text(r)}, {number_text(g)}, {number_text(b)})"
 
 
@@ -492,7 +504,7 @@ def _is_number(f, bound: bool) -> bool:
     would lower to one colour instead of a blender)."""
     if bound or not isinstance(f, ir.Color):
         return False
-    return not color_text(f.rgb, True).startswith(("rgb", "#", "nan", "inf"))
+    return not color_text(f.rgb, True).startswith(("rgb", "linear", "#", "nan", "inf"))
 
 
 def _required(f) -> tuple:

@@ -33,7 +33,7 @@ class Number:
 
 @dataclass(eq=False, repr=False, match_args=False, slots=True)
 class HexColor:
-    """A #rrggbb colour literal."""
+    """A #rrggbb colour literal: sRGB-encoded digits, ``rgb`` their linear value."""
     rgb: tuple
     text: str
     span: Span

@@ -9,6 +9,7 @@ Parameter kinds:
   bool   ``true`` or ``false``
   enum:K one of the words of ENUM_WORDS[K]
   list16 a list of 16 constant numbers
+  hex    a #rrggbb literal, its digits read as linear values (k / 255)
 """
 from __future__ import annotations
 
@@ -74,6 +75,8 @@ _falloff = Param("normal_falloff", "num", 0.0, ("falloff",))
 BUILTINS: dict[str, Builtin] = {b.name: b for b in (
     Builtin("rgb", (Param("red", "num", aliases=("r",)), Param("green", "num", aliases=("g",)),
                     Param("blue", "num", aliases=("b",))), "a constant colour (color fragment)"),
+    Builtin("linear", (Param("color", "hex"),),
+            "a #rrggbb literal whose digits are linear values, not sRGB (color fragment)"),
     Builtin("light", (Param("type", "enum:light", "direct_and_ambient"), _falloff,
                       Param("brdf", "node", None), Param("brdf_r", "str", ""),
                       Param("brdf_g", "str", ""), Param("brdf_b", "str", "")),

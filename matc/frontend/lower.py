@@ -38,6 +38,7 @@ from matc.ir.fragments import Span
 from matc.ir.graph import dependencies_first
 from matc.passes.cycles import cycle_diagnostic
 from matc.semantics.table import constant_value
+from matc.srgb import hex_as_linear
 from matc.frontend import ast as A
 from matc.frontend.ast import ERROR_NAME
 from matc.frontend.builtins import (BLEND_SYMBOLS, BUILTINS, CONSTANT_NAMES, ENUM_WORDS, OUTPUT_PARAMS,
@@ -475,6 +476,8 @@ class MaterialLowering:
         BT = ir.BlendType
         if func == "rgb":
             return bld.add(ir.Color(v["red"], v["green"], v["blue"], span=sp))
+        if func == "linear":
+            return bld.add(ir.Color(*v["color"], span=sp))
         if func == "light":
             return bld.add(ir.Light(ir.LightType(v["type"]), v["normal_falloff"],
                                     ir.NO_NODE if v["brdf"] is None else v["brdf"],
@@ -638,6 +641,11 @@ class MaterialLowering:
             if not isinstance(e, A.String):
                 self.fail("E107", f"{what} must be a string such as \"map_u\"", e.span)
             return e.value
+        if k == "hex":
+            e = _unparen(e)
+            if not isinstance(e, A.HexColor):
+                self.fail("E107", f"{what} must be a #rrggbb literal", e.span)
+            return hex_as_linear(e.text[1:])
         if k == "bool":
             w = _word(e)
             if w not in ("true", "false"):
@@ -723,7 +731,7 @@ def _neutral(p: Param):
         return words[p.default] if p.default is not REQUIRED else next(iter(words.values()))
     if p.default is not REQUIRED and p.default is not None:
         return p.default
-    return {"num": 0.0, "const": (0.0, 0.0, 0.0), "str": "", "bool": True, "node": 0,
+    return {"num": 0.0, "const": (0.0, 0.0, 0.0), "hex": (0.0, 0.0, 0.0), "str": "", "bool": True, "node": 0,
             "list16": ir.IDENTITY16}.get(p.kind)
 
 

@@ -42,6 +42,7 @@ from matc.ir.fragments import Span
 from matc.limits import MAX_NESTING
 from matc.frontend import ast as A
 from matc.frontend.ast import ERROR_NAME
+from matc.srgb import hex_to_linear
 
 GRAMMAR_NAME = "matc.lark"
 
@@ -126,9 +127,7 @@ class _Build(Transformer):
 
     def hexcolor(self, c):
         t = c[0]
-        h = str(t)[1:]
-        rgb = tuple(int(h[i:i + 2], 16) / 255.0 for i in (0, 2, 4))
-        return A.HexColor(rgb, str(t), self._sp(t))
+        return A.HexColor(hex_to_linear(str(t)[1:]), str(t), self._sp(t))
 
     def string(self, c):
         return A.String(_unquote(c[0]), self._sp(c[0]))

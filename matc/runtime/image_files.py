@@ -18,6 +18,7 @@ import numpy as np
 from matc import __version__
 from matc.diagnostics import MatcError, diag
 from matc.display import json_safe
+from matc.srgb import srgb_encode
 from matc.system.atomic import write_error
 
 ROLES = ("color", "data")
@@ -106,14 +107,6 @@ def choose_encoding(kind: str, role: str, *, bits: Optional[int] = None, pixel_t
     chosen = pixel_type or (f"uint{bits}" if bits else DEFAULT_PIXEL_TYPE[kind])
     comp = compression or (COMPRESSIONS[kind][0] if COMPRESSIONS[kind] else None)
     return Encoding(kind, role, chosen, comp, mipmap or kind == "tx")
-
-
-def srgb_encode(x: np.ndarray) -> np.ndarray:
-    """Linear [0, 1] -> sRGB-encoded [0, 1] (IEC 61966-2-1); NaN -> 0."""
-    with np.errstate(all="ignore"):
-        x = np.nan_to_num(np.asarray(x, dtype=np.float64), nan=0.0)
-        x = np.clip(x, 0.0, 1.0)
-        return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
 
 
 def to_file_values(px: np.ndarray, encoding: Encoding) -> np.ndarray:

@@ -211,8 +211,8 @@ vec3 matc_every_fragment_color_front(MatcSurface s)
     MATC_PRECISE float s15 = t8.x - s13;
     MATC_PRECISE float s16 = s14 - t8.x;
     bool b17 = s15 <= s16;
-    MATC_PRECISE float s18 = i11 == 0 ? 0.0 : i11 == 1 ? 0.5019608 : 1.0;
-    MATC_PRECISE float s19 = i12 == 0 ? 0.0 : i12 == 1 ? 0.5019608 : 1.0;
+    MATC_PRECISE float s18 = i11 == 0 ? 0.0 : i11 == 1 ? 0.2158605 : 1.0;
+    MATC_PRECISE float s19 = i12 == 0 ? 0.0 : i12 == 1 ? 0.2158605 : 1.0;
     MATC_PRECISE float s20 = b17 ? s18 : s19;
     MATC_PRECISE float s21 = b10 ? s20 : 1.0;
     bool b22 = t8.x >= 1.0;
