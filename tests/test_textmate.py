@@ -114,14 +114,15 @@ def test_strings(tricky):
 
 
 def test_every_builtin_and_enum_word_has_its_scope():
-    doc = "material e {\n" + "".join(f"    b{i} = {name}()\n" for i, name in enumerate(sorted(BUILTINS)))
+    calls = "material e {\n" + "".join(f"    b{i} = {name}()\n" for i, name in enumerate(sorted(BUILTINS))) + "}\n"
     words = sorted({w for ws in ENUM_WORDS.values() for w in ws})
-    doc += "".join(f"    w{i} = {w}\n" for i, w in enumerate(words)) + "}\n"
-    lines = tokenise({"e": doc})["e"]
+    # apart: a word can be both (linear() and the ramp type linear)
+    enums = "material e {\n" + "".join(f"    w{i} = {w}\n" for i, w in enumerate(words)) + "}\n"
+    got = tokenise({"calls": calls, "enums": enums})
     for name in BUILTINS:
-        assert scope(lines, name) == "support.function.builtin.matc", name
+        assert scope(got["calls"], name) == "support.function.builtin.matc", name
     for w in words:
-        assert scope(lines, w) == "constant.language.enum.matc", w
+        assert scope(got["enums"], w) == "constant.language.enum.matc", w
 
 
 def test_every_stdlib_file_tokenises_with_known_scopes():
