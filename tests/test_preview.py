@@ -145,7 +145,7 @@ def test_checker_shows_through_a_transparent_material(tmp_path):
 
 
 def test_transparency_mixed_with_colour_tints_the_checker(tmp_path):
-    m = material("material tinted { output color(front: transparency(ior: 1.0) * #ff8080) }", tmp_path)
+    m = material("material tinted { output color(front: transparency(ior: 1.0) * linear(#ff8080)) }", tmp_path)
     size = 64
     img = pv.render(m, pv.PreviewSettings(size=size, samples=1, precision="float64"), BakeContext())
     x, y = pv.sample_grid(size, 1, (0, size))
