@@ -217,3 +217,15 @@ def test_cli_help_names_the_format_options():
     r = run("bake", "--help")
     for word in ("--bits", "--compression", "--pixel-type", "--mipmap", ".tif", ".tx", "dwaa"):
         assert word in r.output
+
+
+def test_a_manifest_format_applies_to_the_files_that_have_one():
+    """matc build's one `format` key (the EXR pixel type) is not a PNG's."""
+    from matc.build.local import bake_request
+    from matc.build.manifest import Target
+    from matc.build.record import bake_command
+    for out, want in (("a.png", None), ("a.exr", "float"), ("a.tif", "float"), ("a.jpg", None)):
+        t = Target(out, "m.mat", None, "color", 8, 8, (("format", "float"),))
+        settings, _ = bake_request(t, ROOT)
+        assert settings.format == want
+        assert ("--pixel-type float" in bake_command(t)) == (want is not None)

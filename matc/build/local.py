@@ -38,25 +38,16 @@ def _relative(root: str, path: str) -> str:
     return real
 
 
-def _pixel_type(options: dict, out: str):
-    """The manifest's format (EXR pixel type), for the outputs that have one."""
-    from matc.diagnostics import MatcError
-    from matc.runtime.image_files import PIXEL_TYPES, file_kind
-    fmt = options.get("format")
-    try:
-        return fmt if fmt in PIXEL_TYPES[file_kind(out)] else None
-    except MatcError:
-        return None         # the bake reports the extension
-
-
 def bake_request(target: Target, root: str):
     """matc.api.bake_texture's arguments for ``target``, paths made absolute."""
     from matc.runtime.bake import BakeSettings
+    from matc.runtime.image_files import pixel_type_for
     from matc.runtime.render import ContextOptions
     o = dict(target.options)
     settings = BakeSettings(output=target.map, side=o.get("side", "front"), width=target.width,
                             height=target.height, samples=o.get("samples", 1),
-                            precision=o.get("precision", "float32"), format=_pixel_type(o, target.out),
+                            precision=o.get("precision", "float32"),
+                            format=pixel_type_for(target.out, o.get("format")),     # EXR's, not PNG's
                             engine=o.get("engine", "auto"), shrink_constant=o.get("shrink_constant", False))
     env = o.get("environment")
     if env and env.startswith("image:"):

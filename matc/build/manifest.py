@@ -8,7 +8,7 @@ pyproject.toml), expanded into targets.
     materials = ["*"]                        # names, or "*" for every one
     maps = ["color", "displacement"]         # output labels
     sizes = ["1024", "2048x1024"]
-    formats = ["exr"]                        # exr or png
+    formats = ["exr"]                        # exr, png, tif, tiff or tx
     samples = 4                              # and every other matc bake option
 
 Every product of sources x materials x maps x sizes x formats is a target
@@ -247,9 +247,11 @@ def _expand_one(spec: dict, i: int, root: str, default_out: str, bad) -> list[Ta
         else:
             sizes.append(wh)
     formats = _strings(spec, "formats", ["exr"], bad, i)
+    from matc.runtime.image_files import KINDS
+    known = [ext[1:] for ext in KINDS]
     for f in formats:
-        if f not in ("exr", "png"):
-            bad(f"format '{display(f)}' is not exr or png", "formats", i)
+        if f not in known:
+            bad(f"format '{display(f)}' is not {', '.join(known[:-1])} or {known[-1]}", "formats", i)
     options = []
     for name, (kind, _default) in OPTIONS.items():
         if name not in spec:

@@ -47,12 +47,14 @@ def settings_key(target: Target) -> str:
 
 def bake_command(target: Target) -> str:
     """The ``matc bake`` command that writes the same file (for people)."""
+    from matc.runtime.image_files import pixel_type_for
     o = dict(target.options)
     parts = ["matc", "bake", target.source, "-o", target.out, "--label", target.map,
              "--size", f"{target.width}x{target.height}"]
     if target.material:
         parts += ["--material", target.material]
     flags = {"format": "--pixel-type"}      # the manifest's key -> matc bake's option
+    o["format"] = pixel_type_for(target.out, o.get("format"))     # only where the file has one
     for name in ("samples", "precision", "format", "engine", "side", "scene", "environment", "time",
                  "alternative"):
         if o.get(name) is not None:

@@ -80,6 +80,13 @@ def file_kind(path: str) -> str:
                                   f"{', '.join(most)} or {last}")])
 
 
+def pixel_type_for(path: str, pixel_type: Optional[str]) -> Optional[str]:
+    """``pixel_type`` where ``path``'s kind has pixel types, else None: a build
+    manifest's one format key applies to its EXR targets, not its PNG ones."""
+    kind = next((k for ext, k in KINDS.items() if path.lower().endswith(ext)), None)
+    return pixel_type if kind is not None and pixel_type in PIXEL_TYPES[kind] else None
+
+
 def _choice(what: str, value, allowed: tuple, kind: str) -> list:
     if value is None or value in allowed:
         return []
