@@ -41,6 +41,12 @@ def linear_to_hex_channel(v: float) -> Optional[int]:
     return _LINEAR_TO_HEX.get(float(v).hex())
 
 
+def srgb_decode(c: float) -> float:
+    """sRGB-encoded [0, 1] -> linear, in floats (for a colour picker's value;
+    literals use HEX_TO_LINEAR)."""
+    return c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4
+
+
 def srgb_encode(x):
     """Linear [0, 1] -> sRGB-encoded [0, 1], for pixels (numpy arrays); clipped, NaN -> 0."""
     import numpy as np      # here: the compiler reads hex literals without numpy

@@ -251,3 +251,41 @@ def test_cli_bake_writes_the_colour_space(tmp_path):
     r = CliRunner().invoke(cli, ["bake", MARBLE, "-o", str(out), "--size", "4"], catch_exceptions=False)
     assert r.exit_code == 0, r.output
     assert "sRGB" in png_chunks(out)
+
+
+# --------------------------------------------------------------------------- the language server
+
+LSP_TEXT = ('material m { # #ffffff is a comment\n  c = "#00ff00"\n'
+            '  output color(front: #6b3a1e * linear( #808080))\n}\n')
+
+
+def test_lsp_swatches_are_the_literals_in_srgb():
+    pytest.importorskip("pygls")
+    from matc.lsp import features as F
+    got = F.document_colors(LSP_TEXT)
+    assert [(c.range.start.line, c.range.start.character, c.range.end.character) for c in got] == \
+        [(2, 22, 29), (2, 40, 47)]                              # neither the comment nor the string
+    assert (got[0].color.red, got[0].color.green, got[0].color.blue) == (0x6B / 255, 0x3A / 255, 0x1E / 255)
+    # linear(#808080) is 128/255 linear, shown as the sRGB colour that is
+    assert abs(got[1].color.red - srgb_encode(np.array(128 / 255))) < 1e-12
+
+
+def test_lsp_colour_presentation_writes_the_literal_back():
+    pytest.importorskip("pygls")
+    from lsprotocol import types as T
+    from matc.lsp import features as F
+    hexes = F.document_colors(LSP_TEXT)
+    for c in hexes:                                             # the swatch's own colour: the same text
+        (p,) = F.color_presentations(LSP_TEXT, c.range, c.color)
+        line = LSP_TEXT.split("\n")[c.range.start.line]
+        assert p.text_edit.new_text == line[c.range.start.character:c.range.end.character]
+    (p,) = F.color_presentations(LSP_TEXT, hexes[0].range, T.Color(0.5, 0.25, 1.0, 1.0))
+    assert p.label == "#8040ff"
+    (p,) = F.color_presentations(LSP_TEXT, hexes[1].range, T.Color(1.0, 0.5, 0.0, 1.0))
+    assert p.label == "#ff3700"                                 # inside linear(): the linear digits
+
+
+def test_lsp_server_offers_the_colour_features():
+    pytest.importorskip("pygls")
+    from matc.lsp.server import server
+    assert {"textDocument/documentColor", "textDocument/colorPresentation"} <= set(server.protocol.fm.features)

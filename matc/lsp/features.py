@@ -1,5 +1,5 @@
 """The language server's answers, from an Index and the document's text:
-hover, completion, definitions, references, rename, symbols, folding.
+hover, completion, definitions, references, rename, symbols, folding, colours.
 
 Each function takes positions in matc's terms (1-based line, column in
 characters) and returns lsprotocol values; matc.lsp.server converts the
@@ -412,6 +412,51 @@ def folding_ranges(index: Index) -> list[T.FoldingRange]:
                                       kind=T.FoldingRangeKind.Comment))
         run = [c.span.line] if c is not None else []
     return out
+
+
+# --------------------------------------------------------------------------- colours
+
+# Strings, then hex colours (which beat comments, as in grammar/matc.lark),
+# then comments: only the middle ones are colours.
+_HEX_TOKENS = re.compile(r'"(?:[^"\\\n]|\\["\\])*"|#([0-9a-fA-F]{6})(?![0-9a-zA-Z_])|#[^\n]*')
+_LINEAR_BEFORE = re.compile(r"\blinear\s*\(\s*$")
+
+
+def document_colors(text: str) -> list[T.ColorInformation]:
+    """A swatch for each #rrggbb literal, in sRGB as editors show colours: the
+    digits themselves, and for linear(#rrggbb) the digits' linear values encoded."""
+    from matc.srgb import hex_as_linear, srgb_encode
+    lines = Lines(text)
+    out = []
+    for m in _HEX_TOKENS.finditer(text):
+        if m.group(1) is None:
+            continue
+        digits = m.group(1)
+        line_start = text.rfind("\n", 0, m.start()) + 1
+        if _LINEAR_BEFORE.search(text, line_start, m.start()):
+            rgb = tuple(float(c) for c in srgb_encode(hex_as_linear(digits)))
+        else:
+            rgb = tuple(int(digits[i:i + 2], 16) / 255 for i in (0, 2, 4))
+        line = text.count("\n", 0, m.start()) + 1
+        col = m.start() - line_start + 1
+        rng = T.Range(lines.position(line, col), lines.position(line, col + 7))
+        out.append(T.ColorInformation(rng, T.Color(*rgb, alpha=1.0)))
+    return out
+
+
+def color_presentations(text: str, rng: T.Range, color: T.Color) -> list[T.ColorPresentation]:
+    """The literal for a colour picked (sRGB) over the swatch at ``rng``: #rrggbb,
+    or inside linear(...) the digits of its linear value."""
+    from matc.srgb import srgb_decode
+    lines = Lines(text)
+    line, col = lines.column(rng.start)
+    rgb = [min(1.0, max(0.0, c)) for c in (color.red, color.green, color.blue)]
+    if _LINEAR_BEFORE.search(lines.text_of(line)[:col - 1]):
+        ks = [round(srgb_decode(c) * 255) for c in rgb]
+    else:
+        ks = [round(c * 255) for c in rgb]
+    literal = "#" + "".join(f"{k:02x}" for k in ks)
+    return [T.ColorPresentation(label=literal, text_edit=T.TextEdit(rng, literal))]
 
 
 # --------------------------------------------------------------------------- completion

@@ -330,6 +330,24 @@ async def document_symbol(ls: MatcServer, params: T.DocumentSymbolParams):
     return await ls.on_worker(work)
 
 
+@server.feature(T.TEXT_DOCUMENT_DOCUMENT_COLOR)
+@guarded("documentColor")
+async def document_color(ls: MatcServer, params: T.DocumentColorParams):
+    def work():
+        st = _source_state(ls, params.text_document.uri)
+        return st and F.document_colors(st.text)
+    return await ls.on_worker(work)
+
+
+@server.feature(T.TEXT_DOCUMENT_COLOR_PRESENTATION)
+@guarded("colorPresentation")
+async def color_presentation(ls: MatcServer, params: T.ColorPresentationParams):
+    def work():
+        st = _source_state(ls, params.text_document.uri)
+        return st and F.color_presentations(st.text, params.range, params.color)
+    return await ls.on_worker(work)
+
+
 @server.feature(T.TEXT_DOCUMENT_FOLDING_RANGE)
 @guarded("foldingRange")
 async def folding_range(ls: MatcServer, params: T.FoldingRangeParams):
