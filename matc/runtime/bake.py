@@ -432,7 +432,7 @@ class _Behind:
 def bake_to_file(material: Material, settings: BakeSettings, path: str, context: Optional[BakeContext] = None,
                  *, source_sha256: Optional[str] = None, progress: Optional[Callable[[int, int], None]] = None,
                  band_points: Optional[int] = None, bands: Optional[tuple] = None) -> BakeResult:
-    """Bake to ``path`` (.exr or .png), atomically.  ``progress(rows_done,
+    """Bake to ``path`` (image_files.KINDS), atomically.  ``progress(rows_done,
     rows_total)`` is called, on the calling thread, after each band is
     evaluated (its write may still be under way).  With ``settings.shrink_constant``
     a bake whose pixels are all equal is written as 1 x 1.  ``bands``: (the

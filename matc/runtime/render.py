@@ -234,7 +234,7 @@ def bake_texture(source, out: Optional[str] = None, *, settings=None, material: 
                  view: Optional[str] = None, input_format: Optional[str] = None,
                  progress: Optional[Callable[[str, int, int], None]] = None) -> Baked:
     """Bake ``source``'s material (matc.runtime.bake.BakeSettings ``settings``) over the
-    bake plane: to ``out`` (.exr or .png, atomically) or, when ``out`` is None,
+    bake plane: to ``out`` (.exr, .png, .tif or .tx, atomically) or, when ``out`` is None,
     to ``Baked.pixels``.  ``normal`` and ``view`` are X,Y,Z specs of the
     plane's normal and the direction to the viewer.  ``progress(material,
     rows_done, rows_total)`` is called after each band of a file bake."""
