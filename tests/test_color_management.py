@@ -289,3 +289,21 @@ def test_lsp_server_offers_the_colour_features():
     pytest.importorskip("pygls")
     from matc.lsp.server import server
     assert {"textDocument/documentColor", "textDocument/colorPresentation"} <= set(server.protocol.fm.features)
+
+
+# --------------------------------------------------------------------------- the stdlib
+
+
+def test_lod_fallback_looks_like_its_texture_from_afar(tmp_path):
+    """lod's #8a8278 was picked as linear values to match the stone bitmap; as
+    sRGB it is #c2bdb6, and path B still looks like path A from afar."""
+    from matc.compiler import compile_paths
+    from matc.runtime.context import BakeContext
+    from matc.runtime.preview import gallery_bitmaps
+    (m,) = compile_paths([os.path.join(ROOT, "stdlib_materials", "lod.mat")]).program.materials
+    bitmaps = gallery_bitmaps(str(tmp_path))
+    means = {}
+    for path in ("a", "b"):
+        ctx = BakeContext(bitmaps=bitmaps, alternative=path)
+        means[path] = bake_array(m, BakeSettings(width=64, height=64, precision="float64"), ctx).mean(axis=(0, 1))
+    assert np.all(np.abs(means["b"] / means["a"] - 1) < 0.15), means
