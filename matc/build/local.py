@@ -41,11 +41,13 @@ def _relative(root: str, path: str) -> str:
 def bake_request(target: Target, root: str):
     """matc.api.bake_texture's arguments for ``target``, paths made absolute."""
     from matc.runtime.bake import BakeSettings
+    from matc.runtime.image_files import pixel_type_for
     from matc.runtime.render import ContextOptions
     o = dict(target.options)
     settings = BakeSettings(output=target.map, side=o.get("side", "front"), width=target.width,
                             height=target.height, samples=o.get("samples", "auto"),
-                            precision=o.get("precision", "float32"), format=o.get("format", "half"),
+                            precision=o.get("precision", "float32"),
+                            format=pixel_type_for(target.out, o.get("format")),     # EXR's, not PNG's
                             engine=o.get("engine", "auto"), shrink_constant=o.get("shrink_constant", False))
     env = o.get("environment")
     if env and env.startswith("image:"):

@@ -1,4 +1,4 @@
-"""matc bake: a material's output baked to an EXR or PNG texture, or a
+"""matc bake: a material's output baked to an EXR, PNG or TIFF texture, or a
 texture set (--map) of one or more materials."""
 from __future__ import annotations
 
@@ -46,8 +46,9 @@ class _Progress:
                                                 only_values=("half", "float")),))
 @click.argument("file", type=click.Path(allow_dash=True))
 @click.option("-o", "--output", "out", required=True, type=click.Path(dir_okay=False),
-              help="The texture to write: .exr (half/float, zip) or .png (8-bit); with --map a pattern "
-                   "of {material} and {map} (out/{material}_{map}.png).")
+              help="The texture to write: .exr (half/float), .png (8/16-bit), .tif/.tiff (8/16-bit or float) or "
+                   ".tx (a tiled, mip-mapped texture); with --map a pattern of {material} and {map} "
+                   "(out/{material}_{map}.png).")
 @click.option("-m", "--material", "materials", multiple=True,
               help="Which material of FILE (needed when it has several; with --map repeatable, and every "
                    "material when none is given and -o has {material}).")
@@ -71,8 +72,15 @@ class _Progress:
                    "half a step of the output's encoding.")
 @click.option("--precision", type=click.Choice(["float32", "float64"]), default="float32", show_default=True,
               help="float32: fast path; float64: the reference path.")
-@click.option("--pixel-type", "fmt", type=click.Choice(["half", "float"]), default="half", show_default=True,
-              help="EXR pixel type.")
+@click.option("--pixel-type", "fmt", type=click.Choice(["half", "float"]),
+              help="Float pixels: .exr and .tx half (the default) or float; .tif float.")
+@click.option("--bits", type=click.Choice(["8", "16"]),
+              help="Integer pixels: .png 8 (the default) or 16; .tif 8 or 16 (the default).")
+@click.option("--compression", type=click.Choice(["zip", "piz", "dwaa", "none"]),
+              help="Lossless zip (the default), piz or none; dwaa is lossy.  .exr takes all four, .tif and .tx "
+                   "zip or none, .png none of them.")
+@click.option("--mipmap", is_flag=True,
+              help="A tiled, mip-mapped .exr, as engines and renderers stream (.tx always is).")
 @click.option("--engine", default="auto", show_default=True, help=_engines.help_text())
 @click.option("--scene", type=click.Path(dir_okay=False), help="A scene file (JSON): see matc-bake(1).")
 @click.option("--layer", "layers", multiple=True, metavar="NAME=SOURCE",
@@ -103,8 +111,9 @@ class _Progress:
 @click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True)
 @color_option
 def command(file, out, materials, label, maps, normal_strength, normal_convention, height_range, side, size,
-            samples, precision, fmt, engine, scene, layers, bitmaps, lights, environment, normal, view, alternative,
-            time_, tileable, shrink_constant, gltf, mtlx, quiet, report, input_format, color):
+            samples, precision, fmt, bits, compression, mipmap, engine, scene, layers, bitmaps, lights, environment,
+            normal, view, alternative, time_, tileable, shrink_constant, gltf, mtlx, quiet, report, input_format,
+            color):
     """Bake FILE's material to a texture: its OUTPUT on the bake plane (the unit
     square, u right, v up, viewed head-on), lit by the bake context; or, with
     --map, a texture set of maps from one evaluation.
@@ -123,7 +132,8 @@ def command(file, out, materials, label, maps, normal_strength, normal_conventio
     if not maps and not packages and len(materials) > 1:
         raise click.UsageError("several --material need --map (a texture set with {material} in -o)")
     settings = BakeSettings(output=label, side=side, width=width, height=height, samples=samples,
-                            precision=precision, format=fmt, engine=engine, shrink_constant=shrink_constant,
+                            precision=precision, format=fmt, bits=int(bits) if bits else None,
+                            compression=compression, mipmap=mipmap, engine=engine, shrink_constant=shrink_constant,
                             tileable=tileable)
     options = api.ContextOptions(scene=scene, layers=layers, bitmaps=bitmaps, lights=lights,
                                  environment=environment, time=time_, alternative=alternative)

@@ -26,8 +26,9 @@ from typing import Callable, Optional
 import numpy as np
 
 from matc.diagnostics import MatcError, diag
-from matc.runtime.bake import (BAND_POINTS, BakeSettings, StartedEngine, _Behind, _Writer, bake_bands, box_filter,
-                               evaluate_tiled, file_kind, metadata)
+from matc.runtime.bake import (BAND_POINTS, BakeSettings, StartedEngine, _Behind, bake_bands, box_filter,
+                               evaluate_tiled)
+from matc.runtime.image_files import Encoding, ImageWriter, choose_encoding, file_kind, metadata
 from matc.runtime.evaluate import plane_points, sample_offsets, surface_points
 from matc.runtime.maps import MapOptions, SetPlan
 from matc.runtime.texture_set import TextureSet, WrittenMap
@@ -161,34 +162,35 @@ def normal_metadata(options: MapOptions) -> dict:
 # --------------------------------------------------------------------------- writing
 
 
-@dataclass(frozen=True)
-class MapEncoding:
-    """How one map's file is encoded, as the image writer reads it from a
-    settings object: ``format`` (EXR pixel type), ``channels`` and ``output``,
-    which bake's writer takes as the colour/data switch ("displacement":
-    linear, anything else: sRGB in 8-bit files).  The seam for the image
-    formats' writer: ``role`` ("color"/"data") and ``bits`` are what it should
-    take instead."""
-    format: str
-    channels: tuple
-    role: str
-    bits: int = 8
-
-    @property
-    def output(self) -> str:
-        return "displacement" if self.role == "data" else "color"
+def map_encoding(path: str, role: str, settings: BakeSettings, height: bool = False) -> Encoding:
+    """The encoding of a map's file: its kind, its role, and the bake's pixel
+    options (image_files.choose_encoding; E901 for what makes no sense).  A
+    height map not told otherwise is 16-bit in PNG and TIFF and float in EXR:
+    an 8-bit height bands, and engines displace by it."""
+    kind = file_kind(path)
+    bits, pixel_type = settings.bits, settings.format
+    if height and bits is None and pixel_type is None and not settings.mipmap:
+        if kind in ("png", "tif"):
+            bits = 16
+        elif kind == "exr":
+            pixel_type = "float"
+    return choose_encoding(kind, role, bits=bits, pixel_type=pixel_type, compression=settings.compression,
+                           mipmap=settings.mipmap)
 
 
-def _open(stack: contextlib.ExitStack, path: str, enc: MapEncoding, settings: BakeSettings, meta: dict):
+def _open(stack: contextlib.ExitStack, path: str, sink, settings: BakeSettings):
     tmp = stack.enter_context(atomic_path(path))
-    return _Writer(tmp, path, file_kind(path), enc, settings.width, settings.height, meta)
+    return ImageWriter(tmp, path, map_encoding(path, sink.role, settings, sink.height), sink.channels,
+                       settings.width, settings.height, sink.meta)
 
 
 @dataclass
 class _Sink:
     """Where one map's bands go: a writer (streaming, or at the end for a
     normalised height) or an array."""
-    encoding: MapEncoding
+    role: str
+    channels: tuple
+    height: bool                            # a height map (its own default bit depth)
     meta: dict
     writer: Optional[object] = None         # _Behind, streaming
     whole: Optional[np.ndarray] = None      # the map held until the end
@@ -211,7 +213,7 @@ def bake_set(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: 
             meta["matc:tileable"] = "true" if plan.tiles else "false"
         if m.kind == "normal":
             meta.update(normal_metadata(options))
-        sinks[m.name] = _Sink(MapEncoding(settings.format, m.channels, m.role), meta)
+        sinks[m.name] = _Sink(m.role, m.channels, m.kind == "height", meta)
         if paths is None or m.name in _heights(plan):      # a height's range is known at the end
             sinks[m.name].whole = np.empty((H, W, len(m.channels)), dtype=settings.dtype)
     if paths is not None:
@@ -221,7 +223,7 @@ def bake_set(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: 
         try:
             for name, sink in sinks.items():
                 if paths is not None and sink.whole is None:
-                    sink.writer = _Behind(_open(stack, paths[name], sink.encoding, settings, sink.meta))
+                    sink.writer = _Behind(_open(stack, paths[name], sink, settings))
                     behind.append(sink.writer)
             for y0, y1, band in set_bands(plan, settings, options):
                 for name, sink in sinks.items():
@@ -250,7 +252,7 @@ def bake_set(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: 
             return None, {n: s.whole for n, s in sinks.items()}, time.perf_counter() - t0
         for name, sink in sinks.items():
             if sink.writer is None:         # held to the end: written now, still before any rename
-                w = _open(stack, paths[name], sink.encoding, settings, sink.meta)
+                w = _open(stack, paths[name], sink, settings)
                 step = max(1, BAND_POINTS // W)     # in bands, so the encoder's temporaries stay small
                 for y0 in range(0, H, step):
                     w.write(y0, min(H, y0 + step), sink.whole[y0:y0 + step])
@@ -267,10 +269,11 @@ def _heights(plan: SetPlan) -> list:
     return [m.name for m in plan.maps if m.kind == "height" and m.name == "height"]
 
 
-def check_paths(paths: dict) -> None:
-    """E901 for a map whose file's extension matc does not write."""
-    for path in paths.values():
-        file_kind(path)
+def check_paths(paths: dict, roles: dict, settings: BakeSettings) -> None:
+    """E901 for a map whose file's extension matc does not write, or whose
+    pixel options make no sense for it (``roles``: map -> role)."""
+    for (_, name), path in paths.items():
+        map_encoding(path, roles.get(name, "color"), settings)
 
 
 def refuse_gl(engine: str) -> None:

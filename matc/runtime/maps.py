@@ -67,6 +67,17 @@ class MapOptions:
         return bad
 
 
+#: The role of each map a set can hold (image_files.ROLES): colour maps are
+#: sRGB-encoded in integer files, data maps linear everywhere.  Any other
+#: output label is a colour.
+MAP_ROLES = {"color": "color", "albedo": "color", "reflection": "data", "height": "data", "normal": "data",
+             "displacement": "data"}
+
+
+def map_role(name: str) -> str:
+    return MAP_ROLES.get(name, "color")
+
+
 @dataclass(frozen=True)
 class PlannedMap:
     """One map of a set: which fragment of the set's material it reads and
@@ -224,7 +235,7 @@ def plan_set(material: Material, names, side: str, context: BakeContext) -> SetP
                 maps.append(PlannedMap(name, "rgb", color, "color", ("R", "G", "B")))
             elif name == "albedo":
                 warnings.extend(not_separable(material, color, context))
-                maps.append(PlannedMap(name, "rgb", build.variant(color, VARIANTS["albedo"]), "color",
+                maps.append(PlannedMap(name, "rgb", build.variant(color, VARIANTS["albedo"]), map_role(name),
                                        ("R", "G", "B")))
             else:
                 on = build.variant(color, VARIANTS["reflection_on"])
@@ -232,15 +243,15 @@ def plan_set(material: Material, names, side: str, context: BakeContext) -> SetP
                 # a colour without lighting has no reflection in it: its weight is 0, not the colour
                 weight = build.add(Color(red=0.0, green=0.0, blue=0.0) if on == off else
                                    Blender(type=BlendType.SUBTRACT, data_a=on, data_b=off))
-                maps.append(PlannedMap(name, "rgb", weight, "data", ("R", "G", "B")))
+                maps.append(PlannedMap(name, "rgb", weight, map_role(name), ("R", "G", "B")))
         elif name in ("height", "normal"):
             disp = _root(material, "displacement", side, name)
-            maps.append(PlannedMap(name, "height", disp, "data", ("Y",)) if name == "height"
-                        else PlannedMap(name, "normal", disp, "data", ("R", "G", "B")))
+            maps.append(PlannedMap(name, "height", disp, map_role(name), ("Y",)) if name == "height"
+                        else PlannedMap(name, "normal", disp, map_role(name), ("R", "G", "B")))
         elif name in labels:
             root = _root(material, name, side, name)
-            maps.append(PlannedMap(name, "height", root, "data", ("Y",)) if name == "displacement"
-                        else PlannedMap(name, "rgb", root, "color", ("R", "G", "B")))
+            maps.append(PlannedMap(name, "height", root, map_role(name), ("Y",)) if name == "displacement"
+                        else PlannedMap(name, "rgb", root, map_role(name), ("R", "G", "B")))
         else:
             raise unknown_map_error(name, material)
     return build.plan(tuple(maps), warnings)

@@ -141,13 +141,13 @@ def set_samples(plan, settings, paths: Optional[dict]):
     """``settings`` with the samples --samples auto chooses for ``plan``: the
     most that any of its maps needs in its own file's encoding."""
     from matc.runtime import sampling
-    from matc.runtime.bake import file_kind
+    from matc.runtime.image_files import file_kind
     best = None
     for m in plan.maps:
         kind = file_kind(paths[m.name]) if paths is not None else None
         root = plan.slope_root if m.kind == "normal" else m.root
-        c = sampling.choose_samples(plan.material, settings, plan.context, sampling.encoding_for(kind, role=m.role),
-                                    root=root)
+        enc = sampling.encoding_for(kind, settings.bits, role=m.role, pixel_type=settings.format)
+        c = sampling.choose_samples(plan.material, settings, plan.context, enc, root=root)
         if best is None or (c.samples, c.error_steps) > (best.samples, best.error_steps):
             best = c
     return dataclasses.replace(settings, samples=best.samples, sampling=best)
@@ -172,7 +172,7 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
     from matc.runtime.bake import BakeSettings, check_settings
     from matc.runtime.bake_set import ENGINE_NOTE, bake_set as bake_plan, check_paths, refuse_gl
     from matc.runtime.evaluate import check_context
-    from matc.runtime.maps import MapOptions, plan_set
+    from matc.runtime.maps import MapOptions, map_role, plan_set
     settings = settings or BakeSettings()
     map_options = map_options or MapOptions()
     options = context or ContextOptions()
@@ -205,7 +205,7 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
         if pattern is not None:
             paths = output_paths(pattern, [m.name for m in mats], list(dict.fromkeys(sum(maps_of.values(), []))))
             guard_outputs(list(paths.values()), [source_path(source), *options.files()])
-            check_paths(paths)
+            check_paths(paths, {m: map_role(m) for m in sum(maps_of.values(), [])}, settings)
             _directories_exist(paths.values())
         packaged = package_outputs(packages, [m.name for m in mats])
         if packages:

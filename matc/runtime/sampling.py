@@ -102,11 +102,13 @@ class Encoding:
         return 2.0 ** (np.floor(np.log2(mag)) - 10)
 
 
-def encoding_for(kind: Optional[str], bits: Optional[int] = None, role: str = "color") -> Encoding:
-    """The encoding of a file of ``kind`` ("png", "tif", "exr", ...; None: a
+def encoding_for(kind: Optional[str], bits: Optional[int] = None, role: str = "color",
+                 pixel_type: Optional[str] = None) -> Encoding:
+    """The encoding of a file of ``kind`` ("png", "tif", "exr", "tx"; None: a
     bake to memory, judged as a half EXR) with ``bits`` per channel (integer
-    formats; default 8 for PNG, 16 otherwise) for a map of ``role``."""
-    if kind in (None, "exr", "tx"):
+    formats; default 8 for PNG, 16 for TIFF) or a float ``pixel_type`` (a
+    float TIFF), for a map of ``role``."""
+    if kind in (None, "exr", "tx") or (kind == "tif" and pixel_type is not None):
         return Encoding("half", False)
     if bits is None:
         bits = 8 if kind == "png" else 16
