@@ -15,6 +15,7 @@ nor OpenImageIO; bake_texture, render_preview and bench load them when called.
     import_(source)               -> Imported   matc source from data     matc import
     bake_texture(source, out)     -> Baked      a texture (file or array) matc bake
     render_preview(source, out)   -> Previewed  a lit sphere              matc preview
+    render_sheet(sources, out)    -> Sheeted    a library's contact sheet matc preview --sheet
     bench(source, sizes=...)      -> Benched    speed against accuracy    matc bench
 """
 from __future__ import annotations
@@ -29,19 +30,21 @@ from matc.system.inputs import Source, read_text, source_name
 from matc.ir.fragments import Program
 
 __all__ = ["Source", "ContextOptions", "exit_status", "compile", "lint", "fmt", "import_", "bake_texture",
-           "render_preview", "bench", "Compiled", "Linted", "Formatted", "Imported", "Baked", "Previewed",
-           "Benched"]
+           "render_preview", "render_sheet", "bench", "Compiled", "Linted", "Formatted", "Imported", "Baked",
+           "Previewed", "Sheeted", "Benched"]
 
 if TYPE_CHECKING:       # for readers and type checkers; at run time see __getattr__
     from matc.readers.importer import Imported, import_source as import_
-    from matc.runtime.render import Baked, Benched, ContextOptions, Previewed, bake_texture, bench, render_preview
+    from matc.runtime.render import (Baked, Benched, ContextOptions, Previewed, Sheeted, bake_texture, bench,
+                                     render_preview, render_sheet)
 
 #: Defined elsewhere and loaded on first use: ``matc lint`` never pays for
 #: the importer's or the renderer's imports.
 _ELSEWHERE = {"Imported": ("matc.readers.importer", "Imported"),
               "import_": ("matc.readers.importer", "import_source"),
-              **{n: ("matc.runtime.render", n) for n in ("Baked", "Benched", "ContextOptions", "Previewed",
-                                                          "bake_texture", "bench", "render_preview")}}
+              **{n: ("matc.runtime.render", n) for n in ("Baked", "Benched", "ContextOptions", "Previewed", "Sheeted",
+                                                          "bake_texture", "bench", "render_preview",
+                                                          "render_sheet")}}
 
 
 def __getattr__(name):

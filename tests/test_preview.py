@@ -275,8 +275,9 @@ def test_cli_scene_that_renders_only_the_front_gives_a_whole_sphere(tmp_path):
     size = 32
     r, c = world_to_pixel(0.4, 0.4, size)
     both, front = tmp_path / "both.png", tmp_path / "front.png"
-    assert run_cli("preview", str(src), "-o", str(both), "--size", str(size), "--light", "none").returncode == 0
-    res = run_cli("preview", str(src), "--scene", str(scene), "-o", str(front), "--size", str(size))
+    plain = ("--view", "Un-tone-mapped")        # the sRGB curve alone: full red stays 255
+    assert run_cli("preview", str(src), "-o", str(both), "--size", str(size), "--light", "none", *plain).returncode == 0
+    res = run_cli("preview", str(src), "--scene", str(scene), "-o", str(front), "--size", str(size), *plain)
     assert res.returncode == 0, res.stderr
     assert "[N704]" in res.stderr
     assert read_png(both)[1][r, c].tolist() == [0, 0, 255]

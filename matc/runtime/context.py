@@ -30,6 +30,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Mapping, Optional, Union
 
 from matc.diagnostics import MatcError, diag
@@ -42,6 +43,9 @@ POINT_LAYERS = {"u": "scalar", "v": "scalar", "x": "scalar", "y": "scalar", "z":
                 "position": "vector", "normal": "vector"}
 
 DEFAULT_LAYERS: dict[str, LayerSource] = {"map_u": "u", "map_v": "v", "vertex": "position"}
+
+#: The studio environment matc ships (matc.runtime.studio draws it): ``--environment studio``.
+STUDIO_ENVIRONMENT = Path(__file__).resolve().parent.parent / "data" / "environments" / "studio.exr"
 
 
 @dataclass(frozen=True)
@@ -213,7 +217,10 @@ def parse_light(text: str) -> Optional[LightSource]:
 
 
 def parse_environment(text: str) -> Environment:
-    """``uniform:R,G,B``, ``sky:ZENITH_RGB:GROUND_RGB``, ``image:FILE`` (or a bare file name)."""
+    """``uniform:R,G,B``, ``sky:ZENITH_RGB:GROUND_RGB``, ``studio`` (the bundled
+    studio image), ``image:FILE`` (or a bare file name)."""
+    if text == "studio":
+        return Environment("image", file=str(STUDIO_ENVIRONMENT))
     kind, sep, rest = text.partition(":")
     if kind == "uniform" and sep:
         return Environment("uniform", color=parse_numbers(rest, 3, "--environment uniform", finite=True))
@@ -226,7 +233,7 @@ def parse_environment(text: str) -> Environment:
     if kind == "image" and sep:
         return Environment("image", file=rest)
     if sep and len(kind) > 1:
-        raise _usage(f"--environment '{text}': expected uniform:R,G,B, sky:R,G,B:R,G,B or image:FILE")
+        raise _usage(f"--environment '{text}': expected uniform:R,G,B, sky:R,G,B:R,G,B, studio or image:FILE")
     return Environment("image", file=text)
 
 

@@ -9,6 +9,7 @@ API (stable; ``matc bake``, ``matc preview`` and ``matc bench`` build on it)::
     check_context(material, output, side, context, points=None) -> list[Diagnostic]
     output_root(material, output, side) -> fragment id   # raises MatcError E701
     load_image(path) -> Image                              # raises MatcError E703
+    environment_along(context, directions) -> np.ndarray   # what reflection sees along each
 
 ``points`` maps names to per-point values.  Scalars are arrays of shape (N,)
 or anything that broadcasts to it (a constant normal can be a 0-d value, so
@@ -466,6 +467,15 @@ def evaluate(material: Material, output: str = "color", side: str = "front", *, 
 
 
 # --------------------------------------------------------------------------- bake plane
+
+
+def environment_along(context: BakeContext, directions: np.ndarray, dtype=np.float64) -> np.ndarray:
+    """What ``context``'s environment shows along unit ``directions`` (N, 3),
+    as reflection and transparency see it: (N, 3) in ``dtype``."""
+    from matc.semantics.environment import seen
+    d = np.asarray(directions, dtype=dtype)
+    got = seen(_Evaluator(None, {}, context, dtype), (d[:, 0], d[:, 1], d[:, 2]))
+    return np.stack([np.broadcast_to(np.asarray(c, dtype=dtype), (len(d),)) for c in got], axis=1)
 
 
 def sample_offsets(samples: int) -> np.ndarray:

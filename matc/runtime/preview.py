@@ -49,10 +49,12 @@ import numpy as np
 
 from matc import __version__
 from matc.system.atomic import atomic_path, write_error
-from matc.runtime.context import BakeContext, LightSource, normalize
+from matc.runtime.context import STUDIO_ENVIRONMENT, BakeContext, Environment, LightSource, normalize
+from matc.runtime.tonemap import DisplayTransform
 from matc.diagnostics import MatcError, diag
+from matc.display import display
 from matc.runtime.evaluate import evaluate, image_size_problems, needed, output_root, sample_offsets
-from matc.ir.fragments import Geometry, Material, Transparency
+from matc.ir.fragments import Animation, Geometry, Material, Transparency
 from matc.limits import MAX_PREVIEW_SIZE
 
 VIEW_HALF = 1.15            # half the image's extent in world units: a margin around the sphere
@@ -73,6 +75,28 @@ PREVIEW_LIGHTS = (
 
 PRECISIONS = {"float32": np.float32, "float64": np.float64}
 CUTAWAY = ("auto", "always", "never")
+MAX_FRAMES = 600            # an animation's frames: each is a whole preview
+
+
+@dataclass(frozen=True)
+class TimeRange:
+    """An animated preview: ``frames`` frames at start + i (end - start) / frames
+    (the end is the next loop's first frame, so the loop is seamless), shown
+    in real time: frames / (end - start) per second."""
+    start: float = 0.0
+    end: float = 1.0
+    frames: int = 24
+
+    def times(self) -> list[float]:
+        return [self.start + i * (self.end - self.start) / self.frames for i in range(self.frames)]
+
+    def problems(self) -> list[str]:
+        bad = []
+        if not (1 <= self.frames <= MAX_FRAMES):
+            bad.append(f"an animation has 1 to {MAX_FRAMES} frames, not {self.frames}")
+        if not (math.isfinite(self.start) and math.isfinite(self.end) and self.end > self.start):
+            bad.append(f"the time range {self.start:g}:{self.end:g} must run forwards between finite times")
+        return bad
 
 
 @dataclass(frozen=True)
@@ -83,6 +107,8 @@ class PreviewSettings:
     precision: str = "float32"
     cutaway: str = "auto"
     height: Optional[int] = None
+    display: DisplayTransform = DisplayTransform()    # how a PNG or GIF shows the linear light
+    animate: Optional[TimeRange] = None               # a GIF over this time range
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -95,19 +121,48 @@ class PreviewSettings:
             bad.append(f"precision must be float32 or float64, not '{self.precision}'")
         if self.cutaway not in CUTAWAY:
             bad.append(f"cutaway must be one of {', '.join(CUTAWAY)}, not '{self.cutaway}'")
+        if self.animate is not None:
+            bad += self.animate.problems()
         if bad:
             raise MatcError([diag("E901", m) for m in bad])
         sample_offsets(self.samples)
+        self.display.check()
 
 
 def preview_context(context: Optional[BakeContext] = None) -> BakeContext:
     """The context a preview evaluates in: ``context`` with the preview's lights
     where it still has the bake default (one light head-on, which would leave
-    a sphere flat)."""
+    a sphere flat), and the studio environment where it still has the bake's
+    uniform grey (which no reflection can be seen in)."""
     context = context or BakeContext()
     if tuple(context.lights) == BakeContext().lights:
         context = context.replace(lights=PREVIEW_LIGHTS)
+    if context.environment == BakeContext().environment:
+        context = context.replace(environment=Environment("image", file=str(STUDIO_ENVIRONMENT)))
     return context
+
+
+def environment_problems(context: BakeContext) -> list:
+    """E703 for an image environment the preview cannot use: unreadable, not
+    lat-long (width twice the height), or holding NaN or infinite pixels."""
+    env = context.environment
+    if env.kind != "image":
+        return []
+    from matc.display import display_path
+    from matc.runtime.evaluate import load_image
+    try:
+        img = load_image(env.file or "")
+    except MatcError as e:
+        return list(e.diagnostics)
+    shown = display_path(env.file)
+    if img.width != 2 * img.height:
+        return [diag("E703", f"environment {shown} is {img.width}x{img.height}: a latitude-longitude "
+                             f"(equirectangular) image is twice as wide as it is high")]
+    bad = int(np.count_nonzero(~np.isfinite(img.pixels)))
+    if bad:
+        return [diag("E703", f"environment {shown} has {bad} NaN or infinite channel values; "
+                             f"an environment's radiance must be finite")]
+    return []
 
 
 def sides(material: Material, output: str) -> tuple[bool, bool]:
@@ -198,13 +253,14 @@ def _refract(d_in, n, eta):
     return np.where(tir[:, None], r, t), tir
 
 
-def behind(frag: Transparency, pts: dict, side: str = "front") -> np.ndarray:
+def behind(frag: Transparency, pts: dict, side: str = "front", context: Optional[BakeContext] = None) -> np.ndarray:
     """What ``frag`` sees through the surface at ``pts``: the checker where its
     refracted ray meets the backdrop.  On the front the sphere is a solid ball
     of the fragment's ior (in at the near side, out at the far side); on the
     back, seen through the cut, it is one wall.  Rays that stay inside (total
-    internal reflection on the way out) or never reach the backdrop see the
-    checker's mean colour."""
+    internal reflection on the way out) see the checker's mean colour; rays
+    that never reach the backdrop see ``context``'s environment (without a
+    context, the mean colour too)."""
     n = pts["normal"].astype(np.float64)
     p = pts["position"].astype(np.float64)
     f = frag.normal_falloff
@@ -227,6 +283,10 @@ def behind(frag: Transparency, pts: dict, side: str = "front") -> np.ndarray:
         t = (BACKDROP_Z - p[:, 2]) / d[:, 2]
         hits = (d[:, 2] < 0.0) & ~lost
         sharp = checker(np.where(hits, p[:, 0] + t * d[:, 0], np.nan), np.where(hits, p[:, 1] + t * d[:, 1], np.nan))
+        away = ~hits & ~lost
+        if context is not None and away.any():
+            from matc.runtime.evaluate import environment_along
+            sharp[away] = environment_along(context, d[away] / np.linalg.norm(d[away], axis=1, keepdims=True))
     if f == 0.0:
         return sharp
     return (1.0 - f) * sharp + f * np.asarray(CHECKER_MEAN)
@@ -276,6 +336,7 @@ def render(material: Material, settings: PreviewSettings = PreviewSettings(),
             extra = {f"layer:{_layer_name(fid)}": None for fid in swapped}
             diags += check_context(m, settings.output, side, context, extra)
             prepared[side] = (m, swapped)
+    diags += [d for d in environment_problems(context) if d not in diags]
     if diags:
         raise MatcError(diags)
     (size, height), k2 = settings.shape, settings.samples
@@ -296,7 +357,7 @@ def render(material: Material, settings: PreviewSettings = PreviewSettings(),
                 m, swapped = prepared[side]
                 pts = surface_points(x[sel], y[sel], side, dt)
                 for fid, frag in swapped.items():
-                    pts[f"layer:{_layer_name(fid)}"] = behind(frag, pts, side).astype(dt)
+                    pts[f"layer:{_layer_name(fid)}"] = behind(frag, pts, side, context).astype(dt)
                 col[sel] = evaluate(m, settings.output, side, points=pts, context=context, dtype=dt)
             px = col.reshape(y1 - y0, size, k2, 3).mean(axis=2)
             out[y0:y1] = np.where(np.isnan(px).any(axis=2, keepdims=True), np.asarray(NAN_COLOR), px)
@@ -304,57 +365,183 @@ def render(material: Material, settings: PreviewSettings = PreviewSettings(),
 
 
 def srgb_bytes(linear: np.ndarray) -> np.ndarray:
-    """Linear colour -> 8-bit sRGB (IEC 61966-2-1), clipped to [0, 1]."""
+    """Linear colour -> 8-bit sRGB (IEC 61966-2-1), clipped to [0, 1]: the
+    encoding of texture data (the gallery's bitmaps), not a picture's display
+    transform (matc.runtime.tonemap)."""
     with np.errstate(all="ignore"):
         x = np.clip(np.nan_to_num(np.asarray(linear, dtype=np.float64), nan=0.0), 0.0, 1.0)
         s = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
     return np.floor(s * 255.0 + 0.5).astype(np.uint8)
 
 
+IMAGE_KINDS = {".png": "png", ".exr": "exr", ".gif": "gif"}
+
+
 def image_kind(path: str) -> str:
     low = str(path).lower()
-    for ext, kind in ((".png", "png"), (".exr", "exr")):
+    for ext, kind in IMAGE_KINDS.items():
         if low.endswith(ext):
             return kind
-    raise MatcError([diag("E901", f"cannot tell the image format of '{path}': the preview must end in .png or .exr")])
+    raise MatcError([diag("E901", f"cannot tell the image format of '{path}': the preview must end in "
+                                  f".png, .exr or .gif")])
 
 
-def write_image(pixels: np.ndarray, path: str, metadata: Optional[dict] = None) -> None:
-    """Write (H, W, 3) linear ``pixels`` to ``path`` (.png 8-bit sRGB, .exr half)
-    atomically; only ``metadata`` and the matc version go into the file."""
+def _write(frames: list, path: str, fmt, attributes: dict) -> None:
+    """Write ``frames`` ((H, W, 3) arrays of ``fmt``; several: subimages, the
+    frames of a GIF) to ``path`` atomically, with ``attributes`` and the
+    matc version as its only metadata."""
     import OpenImageIO as oiio
-    kind = image_kind(path)
-    h, w = pixels.shape[:2]
-    fmt = oiio.UINT8 if kind == "png" else oiio.HALF
+    h, w = frames[0].shape[:2]
     spec = oiio.ImageSpec(w, h, 3, fmt)
     spec.channelnames = ("R", "G", "B")
     spec.attribute("Software", f"matc {__version__}")
-    if kind == "png":
-        spec.attribute("oiio:ColorSpace", "sRGB")
-        data = srgb_bytes(pixels)
-    else:
-        spec.attribute("compression", "zip")
-        data = np.ascontiguousarray(pixels, dtype=np.float32)
-    for key, value in (metadata or {}).items():
-        spec.attribute(key, value)
+    for key, value in attributes.items():
+        if isinstance(value, tuple):        # FramesPerSecond, a rational
+            spec.attribute(key, oiio.TypeDesc("rational"), value)
+        else:
+            spec.attribute(key, value)
     with atomic_path(path) as tmp:      # E900 for what cannot be written, naming ``path``
         out = oiio.ImageOutput.create(tmp)
-        if out is None or not out.open(tmp, spec):
+        if out is None or not out.open(tmp, [spec] * len(frames) if len(frames) > 1 else spec):
             msg = (out.geterror() if out is not None else oiio.geterror()) or "unknown error"
             raise write_error(path, msg.strip())
-        ok = out.write_image(data)
+        ok = True
+        for i, frame in enumerate(frames):
+            if i:
+                ok = ok and out.open(tmp, spec, "AppendSubimage")
+            ok = ok and out.write_image(np.ascontiguousarray(frame))
         err = out.geterror()
         if not out.close() or not ok:
-            raise write_error(path, (err or out.geterror()).strip())
+            raise write_error(path, (err or out.geterror() or "unknown error").strip())
+
+
+def write_image(pixels: np.ndarray, path: str, metadata: Optional[dict] = None,
+                display: Optional[DisplayTransform] = None) -> None:
+    """Write (H, W, 3) linear ``pixels`` to ``path`` atomically: .exr linear
+    half; .png and .gif through ``display`` (an OpenColorIO display transform,
+    recorded in the metadata), or without one 8-bit sRGB-encoded data (a
+    texture)."""
+    write_frames([pixels], path, metadata, display)
+
+
+def write_frames(frames: list, path: str, metadata: Optional[dict] = None,
+                 display: Optional[DisplayTransform] = None, fps: Optional[float] = None) -> None:
+    """Write linear frames as one image (one frame) or an animated GIF of
+    ``fps`` frames a second."""
+    import OpenImageIO as oiio
+    import fractions
+    kind = image_kind(path)
+    attrs = dict(metadata or {})
+    if kind == "exr":
+        if len(frames) > 1:
+            raise MatcError([diag("E901", f"an animated preview is a .gif, not {path}")])
+        attrs["compression"] = "zip"
+        return _write([np.asarray(frames[0], dtype=np.float32)], path, oiio.HALF, attrs)
+    if display is None:
+        data = [srgb_bytes(f) for f in frames]
+        attrs["oiio:ColorSpace"] = "sRGB"
+    else:
+        data = [display.apply(f) for f in frames]
+        attrs.update(display.metadata())
+    if kind == "gif" and fps is not None:
+        rate = fractions.Fraction(fps).limit_denominator(1000)
+        attrs["FramesPerSecond"] = (max(rate.numerator, 1), rate.denominator)
+        attrs["gif:LoopCount"] = 0          # loop for ever
+    elif len(frames) > 1:
+        raise MatcError([diag("E901", f"an animated preview is a .gif, not {path}")])
+    _write(data, path, oiio.UINT8, attrs)
+
+
+def animated(material: Material) -> bool:
+    """Whether ``material`` has an animation fragment."""
+    return any(isinstance(f, Animation) for f in material.fragments.values())
+
+
+def render_frames(material: Material, settings: PreviewSettings, context: Optional[BakeContext] = None) -> list:
+    """The linear frames of ``settings.animate`` (one frame at the context's
+    time without it)."""
+    if settings.animate is None:
+        return [render(material, settings, context)]
+    context = context or BakeContext()
+    return [render(material, settings, context.replace(time=t)) for t in settings.animate.times()]
 
 
 def preview_to_file(material: Material, path: str, settings: PreviewSettings = PreviewSettings(),
                     context: Optional[BakeContext] = None) -> np.ndarray:
-    """Render and write a preview; returns the linear pixels."""
-    image_kind(path)       # a bad extension is a usage error before any work
-    px = render(material, settings, context)
-    write_image(px, path, {"matc:material": material.name})
-    return px
+    """Render and write a preview (an animated GIF with ``settings.animate``);
+    returns the linear pixels (of the first frame)."""
+    kind = image_kind(path)       # a bad extension is a usage error before any work
+    if settings.animate is not None and kind != "gif":
+        raise MatcError([diag("E901", f"an animated preview is written as a .gif, not '{path}'")])
+    frames = render_frames(material, settings, context)
+    a = settings.animate
+    fps = None if a is None else a.frames / (a.end - a.start)
+    write_frames(frames, path, {"matc:material": material.name}, settings.display, fps)
+    return frames[0]
+
+
+# --------------------------------------------------------------------------- contact sheets
+
+SHEET_BACKGROUND = 0.12     # the sheet's grey between tiles, in display code values
+SHEET_TEXT = (0.92, 0.92, 0.92)
+SHEET_FONT = "DroidSans"    # bundled with OpenImageIO's Python wheels
+
+
+def sheet_layout(count: int, tile: tuple[int, int], columns: Optional[int] = None) -> dict:
+    """Where each of ``count`` tiles of ``tile`` (W, H) pixels goes: columns
+    (default the smallest c with c >= rows), the label strip's height, and each
+    tile's (x, y) origin, in reading order."""
+    w, h = tile
+    cols = columns or max(1, math.ceil(math.sqrt(count)))
+    rows = max(1, math.ceil(count / cols))
+    label = max(12, h // 10)
+    cell_h = h + label
+    return {"columns": cols, "rows": rows, "label": label, "width": cols * w, "height": rows * cell_h,
+            "origins": [((i % cols) * w, (i // cols) * cell_h) for i in range(count)]}
+
+
+def draw_labels(canvas: np.ndarray, names: list, layout: dict, tile: tuple[int, int]) -> np.ndarray:
+    """``canvas`` (uint8 display values) with each name centred in its label
+    strip, drawn by OpenImageIO's text renderer.  Without a font the canvas is
+    returned unchanged (the names are in the sheet's metadata either way)."""
+    import OpenImageIO as oiio
+    buf = oiio.ImageBuf(np.ascontiguousarray(canvas.astype(np.float32) / 255.0))
+    size = max(8, int(layout["label"] * 0.7))
+    for name, (x, y) in zip(names, layout["origins"]):
+        cx, base = x + tile[0] // 2, y + tile[1] + (layout["label"] + size) // 2 - max(1, size // 6)
+        if not oiio.ImageBufAlgo.render_text(buf, cx, base, display(name), size, SHEET_FONT, SHEET_TEXT,
+                                             alignx="center", nthreads=1):
+            return canvas
+    h, w = canvas.shape[:2]
+    return np.asarray(buf.get_pixels(oiio.UINT8)).reshape(h, w, -1)[..., :3]
+
+
+def render_sheet(materials: list, path: str, settings: PreviewSettings = PreviewSettings(),
+                 context: Optional[BakeContext] = None, columns: Optional[int] = None) -> None:
+    """A contact sheet of ``materials`` to ``path`` (.png): each one's preview
+    at ``settings.shape``, labelled with its name below, in a grid."""
+    import OpenImageIO as oiio
+    if image_kind(path) != "png":
+        raise MatcError([diag("E901", f"a contact sheet is a .png, not '{path}'")])
+    if not materials:
+        raise MatcError([diag("E901", "the contact sheet has no materials to show")])
+    tile = settings.shape
+    layout = sheet_layout(len(materials), tile, columns)
+    canvas = np.full((layout["height"], layout["width"], 3), round(SHEET_BACKGROUND * 255), dtype=np.uint8)
+    diags = []
+    for m, (x, y) in zip(materials, layout["origins"]):
+        try:
+            px = render(m, settings, context)
+        except MatcError as e:
+            diags += [d for d in e.diagnostics if d not in diags]
+            continue
+        canvas[y:y + tile[1], x:x + tile[0]] = settings.display.apply(px)
+    if diags:
+        raise MatcError(diags)
+    names = [m.name for m in materials]
+    canvas = draw_labels(canvas, names, layout, tile)
+    attrs = {"matc:sheet": " ".join(names), "matc:sheet_columns": layout["columns"], **settings.display.metadata()}
+    _write([canvas], path, oiio.UINT8, attrs)
 
 
 # --------------------------------------------------------------------------- the stdlib gallery

@@ -280,6 +280,55 @@ def render_preview(source, out: Optional[str] = None, *, settings=None, material
     return got
 
 
+@dataclass
+class Sheeted(Outcome):
+    diagnostics: list = field(default_factory=list)
+    materials: list = field(default_factory=list)     # the names of the tiles, in reading order
+
+
+def sheet_sources(sources: Sequence) -> list:
+    """``sources`` with each directory replaced by its .mat files, sorted by name."""
+    from pathlib import Path
+    got = []
+    for src in sources:
+        if isinstance(src, str) and src != "-" and Path(src).is_dir():
+            got += sorted(str(p) for p in Path(src).glob("*.mat"))
+        else:
+            got.append(src)
+    return got
+
+
+def render_sheet(sources, out: str, *, settings=None, context: Optional[ContextOptions] = None,
+                 input_format: Optional[str] = None, columns: Optional[int] = None) -> Sheeted:
+    """A contact sheet (``out``, a .png) of every material of ``sources`` (files
+    or directories of .mat files): one preview tile each, labelled with its
+    name.  Nothing is written when any material has errors or cannot render."""
+    from matc.runtime.preview import PreviewSettings, image_kind, render_sheet as draw_sheet
+    settings = settings or PreviewSettings()
+    options = context or ContextOptions()
+    got = Sheeted()
+    try:
+        files = sheet_sources(list(sources) if isinstance(sources, (list, tuple)) else [sources])
+        guard_outputs([out], [*(source_path(f) for f in files), *options.files()])
+        sc = _scene(options)
+        settings.check()
+        image_kind(out)
+        ctx = build_context(sc, options, options.alternative)
+        mats = []
+        for f in files:
+            res = compile_paths([f], kind=input_format, scene=sc)
+            got.diagnostics.extend(res.diagnostics)
+            if res.program is not None:
+                mats += res.program.materials
+        if not got.ok:
+            return got
+        got.materials = [m.name for m in mats]
+        draw_sheet(mats, out, settings, ctx, columns)
+    except MatcError as e:
+        got.diagnostics.extend(e.diagnostics)
+    return got
+
+
 def bench(source, *, material: Optional[str] = None, context: Optional[ContextOptions] = None,
           input_format: Optional[str] = None, progress: Optional[Callable[[str, str], None]] = None,
           **grid) -> Benched:
