@@ -566,27 +566,44 @@ def gallery_bitmaps(directory: str) -> dict[int, str]:
     return paths
 
 
-def render_gallery(out_dir: str, *, size: int = 160, samples: int = 9,
-                   sources: Optional[Iterable[str]] = None, work_dir: Optional[str] = None) -> list[str]:
+GALLERY_STILL_TIME = 0.6                 # the time of an animated material's still
+GALLERY_ANIMATION = TimeRange(0.0, 1.0, 12)
+
+
+def render_gallery(out_dir: str, *, size: int = 384, samples: int = 9,
+                   sources: Optional[Iterable[str]] = None, work_dir: Optional[str] = None,
+                   only: Optional[Iterable[str]] = None) -> list[str]:
     """A preview PNG per material of every stdlib file (or ``sources``), named
-    after the material, into ``out_dir``.  Returns the files written."""
+    after the material, into ``out_dir``, in the studio environment with the
+    default display transform; a material with animation fragments also gets
+    a GIF over GALLERY_ANIMATION (its still is at GALLERY_STILL_TIME).
+    ``only``: just the materials of these names.  Returns the files written."""
     import tempfile
     from matc.compiler import compile_paths
-    from matc.frontend.loader import stdlib_dirs
+    from matc.frontend.loader import bundled_stdlib
     if sources is None:
-        sources = sorted(str(p) for d in stdlib_dirs()[:1] for p in Path(d).glob("*.mat"))
+        std = bundled_stdlib()
+        sources = sorted(str(p) for p in Path(std).glob("*.mat")) if std else []
+    wanted = None if only is None else set(only)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = []
+    still = PreviewSettings(size=size, samples=samples)
     with tempfile.TemporaryDirectory() as tmp:
-        bitmaps = gallery_bitmaps(work_dir or tmp)
-        context = BakeContext(bitmaps=bitmaps, animations={"pulse": (0.6, 0.6, 0.6)})
+        context = BakeContext(bitmaps=gallery_bitmaps(work_dir or tmp), time=GALLERY_STILL_TIME)
         for src in sources:
             res = compile_paths([src])
             if res.program is None:
                 raise MatcError(res.diagnostics)
             for m in res.program.materials:
+                if wanted is not None and m.name not in wanted:
+                    continue
                 path = str(out / f"{m.name}.png")
-                preview_to_file(m, path, PreviewSettings(size=size, samples=samples), context)
+                preview_to_file(m, path, still, context)
                 written.append(path)
+                if animated(m):
+                    path = str(out / f"{m.name}.gif")
+                    preview_to_file(m, path, PreviewSettings(size=size, samples=samples, animate=GALLERY_ANIMATION),
+                                    context)
+                    written.append(path)
     return written
