@@ -37,7 +37,7 @@ operation in float32, noise included (it wraps its lattice exactly with fmod
 instead of widening to float64), so a float32 GLSL shader can match it.  The
 float64 computations are per graph or per context, not per point: every
 constant subgraph, taken from the folder (``fold.known_constants``) so that
--O0 and -O1 give the same pixels, and the mean (irradiance) of an image
+-O0 and -O1 give the same pixels, and the irradiance coefficients of an image
 environment, each rounded once to float32.
 
 All numpy floating-point warnings are silenced: IEEE results (inf, NaN) are
@@ -156,6 +156,20 @@ def load_image(path: str) -> Image:
         _IMAGES.clear()
     _IMAGES[key] = img
     return img
+
+
+_IRRADIANCE: dict = {}      # id(image) -> (image, its coefficients)
+
+
+def image_irradiance(img: Image) -> tuple:
+    """matc.runtime.envmap.irradiance_coefficients of ``img``, computed once per image."""
+    got = _IRRADIANCE.get(id(img))
+    if got is None or got[0] is not img:
+        from matc.runtime.envmap import irradiance_coefficients
+        if len(_IRRADIANCE) > 16:
+            _IRRADIANCE.clear()
+        got = _IRRADIANCE[id(img)] = (img, irradiance_coefficients(img.pixels))
+    return got[1]
 
 
 def _image(context: BakeContext, node: int) -> Image:
@@ -372,14 +386,9 @@ class _Evaluator(NoiseMath):
         img = load_image(self.ctx.environment.file or "")
         return img, ((0, 1, 2) if img.pixels.shape[2] >= 3 else (0, 0, 0))
 
-    def env_mean(self):
-        """The image's cosine-weighted mean, in float64, rounded once."""
-        img = load_image(self.ctx.environment.file or "")
-        lat = (np.arange(img.height, dtype=np.float64) + 0.5) / img.height * math.pi - math.pi / 2
-        w = np.cos(lat)[:, None]
-        px = img.pixels.astype(np.float64)
-        mean = [(px[..., min(c, px.shape[2] - 1)] * w).sum() / (w.sum() * img.width) for c in range(3)]
-        return self.cvec(mean)
+    def env_irradiance(self):
+        """The image's irradiance coefficients, in float64, each rounded once."""
+        return tuple(self.cvec(k) for k in image_irradiance(load_image(self.ctx.environment.file or "")))
 
     @staticmethod
     def atan2(y, x):

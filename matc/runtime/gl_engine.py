@@ -191,7 +191,7 @@ def _bind_scene(shader, interface, material, context, dtype):
         unit += 1
     if "matc_env_irradiance" in shader and context.environment.kind == "image":
         ev = _Evaluator(material, {}, context, dtype)
-        shader["matc_env_irradiance"] = tuple(float(c) for c in ev.env_mean())
+        shader["matc_env_irradiance"].value = [tuple(float(c) for c in k) for k in ev.env_irradiance()]
     return textures
 
 

@@ -23,11 +23,10 @@ float, so the file is the same bytes wherever it is generated
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from matc.runtime.context import STUDIO_ENVIRONMENT
+from matc.runtime.envmap import texel_directions
 
 STUDIO_SIZE = (256, 128)        # width, height: 2:1, lat-long
 
@@ -43,17 +42,6 @@ BOXES = (
 )
 FLOOR = np.array([0.03, 0.027, 0.024])
 CEILING = np.array([0.18, 0.18, 0.19])
-
-
-def directions(width: int, height: int) -> np.ndarray:
-    """The unit direction at each texel centre, (height, width, 3) float64."""
-    u = (np.arange(width, dtype=np.float64) + 0.5) / width
-    v = 1.0 - (np.arange(height, dtype=np.float64) + 0.5) / height
-    lon = (u - 0.5) * (2.0 * math.pi)
-    lat = (v - 0.5) * math.pi
-    cl = np.cos(lat)[:, None]
-    return np.stack([cl * np.cos(lon)[None, :], cl * np.sin(lon)[None, :],
-                     np.broadcast_to(np.sin(lat)[:, None], (height, width))], axis=2)
 
 
 def _smoothstep(x):
@@ -79,7 +67,7 @@ def _box_weight(d, centre, half_w, half_h, soft):
 
 def studio_pixels(width: int = STUDIO_SIZE[0], height: int = STUDIO_SIZE[1]) -> np.ndarray:
     """The studio's linear radiance, (height, width, 3) float32 holding half-float values."""
-    d = directions(width, height)
+    d = texel_directions(width, height)
     room = _smoothstep((d[..., 1] + 0.25) / 0.5)[..., None]
     px = FLOOR + (CEILING - FLOOR) * room
     for centre, hw, hh, soft, colour in BOXES:

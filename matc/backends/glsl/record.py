@@ -307,8 +307,8 @@ class Recorder:
         scene.environment_uniforms(self.needs, self.context, image=True)
         return "matc_env_image", (0, 1, 2)
 
-    def env_mean(self):
-        return tuple(self.leaf(f"matc_env_irradiance.{c}") for c in "xyz")
+    def env_irradiance(self):
+        return tuple(tuple(self.leaf(f"matc_env_irradiance[{i}].{c}") for c in "xyz") for i in range(9))
 
     def atan2(self, y, x):
         return self.call("matc_atan2", y, x, helper="trig")

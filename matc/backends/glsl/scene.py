@@ -81,7 +81,8 @@ def light_uniforms(needs: "Needs", context):
 
 def environment_uniforms(needs: "Needs", context, image: bool):
     """The environment's uniforms; ``image``: also the sampler (only a look-up
-    along a direction reads it; ambient light reads the precomputed mean)."""
+    along a direction reads it; ambient light reads the precomputed irradiance
+    coefficients)."""
     env = context.environment
     f3 = lambda v: tuple(float(c) for c in v)   # noqa: E731
     declare_uniform(needs, "matc_env_kind", "int", "environment: 0 uniform colour, 1 sky gradient in z, "
@@ -92,5 +93,7 @@ def environment_uniforms(needs: "Needs", context, image: bool):
     if image:
         declare_uniform(needs, "matc_env_image", "sampler2D", "equirectangular environment: RGBA (grey as R = G = B), "
                         "row 0 (the top, +z) at texel row 0; any filter and wrap (texels are fetched)")
-    declare_uniform(needs, "matc_env_irradiance", "vec3", "image environment: its cosine-weighted mean (the "
-                    "ambient light it gives; matc.runtime.evaluate computes it)", (0.0, 0.0, 0.0))
+    declare_uniform(needs, "matc_env_irradiance", "vec3", "image environment: the coefficients of its irradiance "
+                    "(the ambient light it gives) on 1, x, y, z, xy, yz, xz, 3z^2 - 1, x^2 - y^2 of the normal "
+                    "(spherical harmonics of orders 0 to 2; matc.runtime.envmap computes them)",
+                    [(0.0, 0.0, 0.0)] * 9, array=9)
