@@ -1,0 +1,240 @@
+"""matc preview lit by an environment: the studio image, reflections, the
+irradiance of an image, OpenColorIO tone mapping, bad environments."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+from cli_support import matc
+
+from matc.compiler import compile_paths
+from matc.diagnostics import MatcError
+from matc.runtime import preview as pv
+from matc.runtime import studio
+from matc.runtime.context import STUDIO_ENVIRONMENT, BakeContext, Environment, parse_environment
+from matc.runtime.envmap import irradiance_coefficients, texel_directions
+from matc.runtime.evaluate import evaluate, load_image
+from matc.runtime.tonemap import DisplayTransform
+
+ROOT = Path(__file__).resolve().parent.parent
+STDLIB = ROOT / "stdlib_materials"
+F64 = np.float64
+
+
+def material(src: str, tmp_path, name="m.mat"):
+    p = tmp_path / name
+    p.write_text(src, encoding="utf-8")
+    res = compile_paths([str(p)])
+    assert res.program is not None, res.diagnostics
+    return res.program.materials[0]
+
+
+def write_exr(path, px):
+    px = np.ascontiguousarray(px, dtype=np.float32)
+    spec = oiio.ImageSpec(px.shape[1], px.shape[0], px.shape[2], "float")
+    o = oiio.ImageOutput.create(str(path))
+    assert o.open(str(path), spec) and o.write_image(px)
+    o.close()
+    return str(path)
+
+
+def read(path):
+    buf = oiio.ImageBuf(str(path))
+    spec = buf.spec()
+    return spec, np.asarray(buf.get_pixels(oiio.UINT8)).reshape(spec.height, spec.width, -1)
+
+
+def world_to_pixel(x, y, size):
+    return int((1.0 - y / pv.VIEW_HALF) / 2.0 * size), int((x / pv.VIEW_HALF + 1.0) / 2.0 * size)
+
+
+# --------------------------------------------------------------------------- the studio
+
+
+def test_the_bundled_studio_is_what_the_script_draws(tmp_path):
+    bundled = load_image(str(STUDIO_ENVIRONMENT)).pixels
+    assert bundled.shape == (studio.STUDIO_SIZE[1], studio.STUDIO_SIZE[0], 3)
+    assert np.array_equal(bundled, studio.studio_pixels())
+    a, b = tmp_path / "a.exr", tmp_path / "b.exr"
+    studio.write_studio(str(a))
+    studio.write_studio(str(b))
+    assert a.read_bytes() == b.read_bytes()
+    assert bundled.max() > 1.0            # highlights: values above 1
+
+
+def test_studio_is_the_preview_default_and_a_spelling_everywhere():
+    assert parse_environment("studio") == Environment("image", file=str(STUDIO_ENVIRONMENT))
+    assert pv.preview_context().environment == Environment("image", file=str(STUDIO_ENVIRONMENT))
+    mine = Environment("uniform", color=(1.0, 0.5, 0.25))
+    assert pv.preview_context(BakeContext(environment=mine)).environment == mine
+
+
+def test_a_mirror_shows_the_key_light_where_it_should(tmp_path):
+    m = material("material mirror { output color(front: reflection()) }", tmp_path)
+    size = 96
+    px = pv.render(m, pv.PreviewSettings(size=size, samples=1))
+    lum = px.sum(axis=2)
+    row, col = np.unravel_index(np.argmax(lum), lum.shape)
+    # the mirror reflects the key box where the normal halves the key direction and the viewer's
+    key = np.array(studio.KEY) / np.linalg.norm(studio.KEY)
+    n = key + np.array([0.0, 0.0, 1.0])
+    n /= np.linalg.norm(n)
+    want = world_to_pixel(n[0], n[1], size)
+    assert abs(row - want[0]) <= 4 and abs(col - want[1]) <= 4, ((row, col), want)
+    assert lum[row, col] > 3 * 3.0                      # the box's HDR radiance, not a grey
+    flat = pv.render(m, pv.PreviewSettings(size=size, samples=1),
+                     BakeContext(environment=Environment("uniform", color=(0.3, 0.3, 0.3))))
+    r, c = world_to_pixel(0.0, 0.0, size)
+    assert np.allclose(flat[r, c], 0.3) and not np.allclose(flat[row, col], px[row, col])
+
+
+def test_transparency_that_misses_the_backdrop_sees_the_environment():
+    from matc.ir.fragments import Transparency
+    # a ray leaving a wall of ior 1 straight on goes to the backdrop; one turned back to +z cannot
+    pts = {"normal": np.array([[0.0, 0.0, -1.0]]), "position": np.array([[0.0, 0.0, 1.0]])}
+    env = BakeContext(environment=Environment("uniform", color=(0.9, 0.1, 0.4)))
+    got = pv.behind(Transparency(refraction_index=1.0), pts, "back", env)
+    assert got[0].tolist() == pytest.approx([0.9, 0.1, 0.4])
+    assert pv.behind(Transparency(refraction_index=1.0), pts, "back")[0].tolist() == list(pv.CHECKER_MEAN)
+
+
+# --------------------------------------------------------------------------- irradiance of an image
+
+
+def _brute_irradiance(px, n):
+    """(1/pi) * the integral of L(d) max(0, n.d) over the sphere, texel by texel."""
+    h, w = px.shape[:2]
+    d = texel_directions(w, h)
+    solid = np.hypot(d[..., 0], d[..., 1]) * (2 * math.pi / w) * (math.pi / h)
+    cos = np.maximum(d @ np.asarray(n, dtype=F64), 0.0)
+    return (px * (cos * solid)[..., None]).sum(axis=(0, 1)) / math.pi
+
+
+def test_irradiance_of_a_uniform_and_a_linear_environment_is_exact():
+    h, w = 64, 128
+    k = irradiance_coefficients(np.full((h, w, 3), 0.7))
+    assert k[0] == pytest.approx((0.7,) * 3, rel=1e-3)
+    assert all(abs(c) < 1e-3 for row in k[1:] for c in row)
+    z = texel_directions(w, h)[..., 2]
+    sky = 0.5 + 0.3 * z                                   # a + b z gives a + (2/3) b n.z, as the sky does
+    k = irradiance_coefficients(np.repeat(sky[..., None], 3, axis=2))
+    assert k[0][0] == pytest.approx(0.5, rel=1e-3) and k[3][0] == pytest.approx(0.2, rel=1e-3)
+
+
+def test_irradiance_of_the_studio_is_close_to_the_cosine_integral():
+    px = studio.studio_pixels().astype(F64)
+    k = np.array(irradiance_coefficients(px))
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    brightest = 0.0
+    for _ in range(40):
+        n = rng.normal(size=3)
+        n /= np.linalg.norm(n)
+        x, y, z = n
+        terms = np.array([1, x, y, z, x * y, y * z, x * z, 3 * z * z - 1, x * x - y * y])
+        sh = terms @ k
+        exact = _brute_irradiance(px, n)
+        worst = max(worst, float(np.max(np.abs(sh - exact))))
+        brightest = max(brightest, float(exact.max()))
+    assert worst < 0.1 * brightest        # measured: 0.031 of 0.58 (orders 0-2 smooth the sharp boxes)
+
+
+def test_ambient_light_from_an_image_depends_on_the_normal(tmp_path):
+    h, w = 32, 64
+    z = texel_directions(w, h)[..., 2]
+    path = write_exr(tmp_path / "env.exr", np.repeat((z > 0)[..., None], 3, axis=2).astype(np.float32))
+    ctx = BakeContext(environment=Environment("image", file=path))
+    m = material("material a { output color(front: light(ambient)) }", tmp_path)
+    pts = {"u": np.zeros(2), "v": np.zeros(2), "normal": np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]),
+           "eye": (0.0, 0.0, 1.0), "position": np.zeros((2, 3)), "view": np.array([[0.0, 0.0, 1.0]] * 2)}
+    up, down = evaluate(m, points=pts, context=ctx, dtype=F64)
+    assert up[0] > 0.9 and down[0] < 0.1          # the lit half above, the dark half below
+    assert up[0] == pytest.approx(_brute_irradiance(load_image(path).pixels.astype(F64), (0, 0, 1))[0], abs=0.05)
+
+
+# --------------------------------------------------------------------------- tone mapping
+
+
+def test_png_is_oiio_ociodisplay_of_the_linear_pixels(tmp_path):
+    m = compile_paths([str(STDLIB / "glass.mat")]).program.materials[0]
+    out = tmp_path / "g.png"
+    px = pv.preview_to_file(m, str(out), pv.PreviewSettings(size=48, samples=1))
+    spec, got = read(out)
+    direct = oiio.ImageBufAlgo.ociodisplay(oiio.ImageBuf(np.ascontiguousarray(px, dtype=np.float32)),
+                                           "sRGB - Display", "ACES 2.0 - SDR 100 nits (Rec.709)",
+                                           fromspace="Linear Rec.709 (sRGB)", colorconfig="ocio://default")
+    assert np.array_equal(got, np.asarray(direct.get_pixels(oiio.UINT8)).reshape(48, 48, -1)[..., :3])
+    assert spec.get_string_attribute("matc:ocio_view") == "ACES 2.0 - SDR 100 nits (Rec.709)"
+    assert spec.get_string_attribute("matc:ocio_config") == "ocio://default"
+    assert px.max() > 1.0 and got.max() < 255        # highlights rolled off, not clipped
+
+
+def test_exposure_scales_the_linear_light_before_the_transform():
+    px = np.linspace(0.0, 4.0, 3 * 64, dtype=np.float32).reshape(8, 8, 3)
+    plain, brighter = DisplayTransform(), DisplayTransform(exposure=1.0)
+    assert np.array_equal(brighter.apply(px), plain.apply(2.0 * px))
+    assert brighter.metadata()["matc:exposure"] == "1"
+
+
+def test_unknown_view_display_or_config_are_usage_errors_that_list_the_choices(tmp_path):
+    with pytest.raises(MatcError) as e:
+        DisplayTransform(view="Film").check()
+    assert e.value.diagnostics[0].code == "E901" and "Un-tone-mapped" in e.value.diagnostics[0].message
+    with pytest.raises(MatcError):
+        DisplayTransform(display="Cinema").check()
+    with pytest.raises(MatcError):
+        DisplayTransform(config="ocio://no-such-config").check()
+    out = tmp_path / "p.png"
+    r = matc("preview", str(STDLIB / "glass.mat"), "-o", str(out), "--size", "8", "--view", "Film", text=True)
+    assert r.returncode == 2 and "[E901]" in r.stderr and "Traceback" not in r.stderr and not out.exists()
+
+
+def test_a_studio_config_view_is_used_and_recorded(tmp_path):
+    out = tmp_path / "p.png"
+    r = matc("preview", str(STDLIB / "glass.mat"), "-o", str(out), "--size", "16", "--samples", "1",
+             "--ocio-config", "ocio://studio-config-latest", "--view", "Un-tone-mapped", "--exposure", "-1",
+             text=True)
+    assert r.returncode == 0, r.stderr
+    spec, _ = read(out)
+    assert spec.get_string_attribute("matc:ocio_config") == "ocio://studio-config-latest"
+    assert spec.get_string_attribute("matc:ocio_view") == "Un-tone-mapped"
+    assert spec.get_string_attribute("matc:exposure") == "-1"
+
+
+# --------------------------------------------------------------------------- bad environments
+
+
+@pytest.mark.parametrize("case", ["missing", "garbage", "square", "nan"])
+def test_bad_environment_images_are_diagnostics_and_write_nothing(tmp_path, case):
+    env = tmp_path / "env.exr"
+    if case == "garbage":
+        env.write_bytes(b"not an image at all")
+    elif case == "square":
+        write_exr(env, np.ones((16, 16, 3)))
+    elif case == "nan":
+        px = np.ones((16, 32, 3))
+        px[3, 4, 1] = np.nan
+        write_exr(env, px)
+    out = tmp_path / "p.png"
+    r = matc("preview", str(STDLIB / "plain_gray.mat"), "-o", str(out), "--size", "8", "--samples", "1",
+             "--environment", f"image:{env}", text=True)
+    assert r.returncode == 2, r.stderr
+    assert "[E703]" in r.stderr and "Traceback" not in r.stderr
+    assert {"square": "twice as wide", "nan": "NaN"}.get(case, "cannot") in r.stderr
+    assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_a_good_user_environment_changes_the_picture(tmp_path):
+    env = write_exr(tmp_path / "red.exr", np.tile(np.array([1.0, 0.0, 0.0]), (16, 32, 1)))
+    a, b = tmp_path / "a.png", tmp_path / "b.png"
+    for out, extra in ((a, ()), (b, ("--environment", env))):
+        r = matc("preview", str(STDLIB / "glass.mat"), "-o", str(out), "--size", "24", "--samples", "1", *extra,
+                 text=True)
+        assert r.returncode == 0, r.stderr
+    _, pa = read(a)
+    _, pb = read(b)
+    r, c = world_to_pixel(-0.9, 0.0, 24)            # the rim reflects the environment at a grazing angle
+    assert pb[r, c, 0] > pb[r, c, 2] and not np.array_equal(pa, pb)
