@@ -1,0 +1,178 @@
+"""matc preview: animated GIFs, contact sheets, the command's option rules
+and the README gallery."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+from cli_support import matc
+
+from matc.compiler import compile_paths
+from matc.diagnostics import MatcError
+from matc.runtime import preview as pv
+
+ROOT = Path(__file__).resolve().parent.parent
+STDLIB = ROOT / "stdlib_materials"
+GALLERY = ROOT / "docs" / "gallery"
+PULSE = STDLIB / "animated_pulse.mat"
+
+
+def frames_of(path):
+    """(count, the first frame's spec, every frame's centre pixel)."""
+    inp = oiio.ImageInput.open(str(path))
+    spec0 = inp.spec()
+    inp.close()
+    centres, n = [], 0
+    while True:
+        buf = oiio.ImageBuf(str(path), n, 0)
+        if buf.has_error or n > 1000:
+            break
+        px = np.asarray(buf.get_pixels(oiio.UINT8))
+        if px.size == 0:
+            break
+        centres.append(tuple(px[px.shape[0] // 2, px.shape[1] // 2, :3].tolist()))
+        n += 1
+    return n, spec0, centres
+
+
+def read(path):
+    buf = oiio.ImageBuf(str(path))
+    spec = buf.spec()
+    return spec, np.asarray(buf.get_pixels(oiio.UINT8)).reshape(spec.height, spec.width, -1)
+
+
+# --------------------------------------------------------------------------- animation
+
+
+def test_animated_gif_has_the_frames_asked_for_and_they_differ(tmp_path):
+    a, b = tmp_path / "a.gif", tmp_path / "b.gif"
+    for out in (a, b):
+        r = matc("preview", str(PULSE), "-o", str(out), "--size", "24", "--samples", "1",
+                 "--animate", "0:2", "--frames", "6", text=True)
+        assert r.returncode == 0, r.stderr
+    assert a.read_bytes() == b.read_bytes()                 # deterministic
+    n, spec, centres = frames_of(a)
+    assert n == 6 and len(set(centres)) == 6                # the pulse changes every frame
+    assert spec.get_float_attribute("FramesPerSecond") == pytest.approx(3.0, rel=0.05)   # 6 frames over 2 s
+
+
+def test_time_range_times_exclude_the_end_for_a_seamless_loop():
+    assert pv.TimeRange(0.0, 2.0, 4).times() == [0.0, 0.5, 1.0, 1.5]
+    assert pv.TimeRange(1.0, 1.0, 4).problems() and pv.TimeRange(0.0, 1.0, 0).problems()
+
+
+def test_animation_frames_are_the_still_at_each_time(tmp_path):
+    m = compile_paths([str(PULSE)]).program.materials[0]
+    assert pv.animated(m)
+    s = pv.PreviewSettings(size=12, samples=1, animate=pv.TimeRange(0.0, 1.0, 3))
+    frames = pv.render_frames(m, s)
+    still = pv.render(m, pv.PreviewSettings(size=12, samples=1), pv.BakeContext(time=1 / 3))
+    assert len(frames) == 3 and np.array_equal(frames[1], still)
+
+
+@pytest.mark.parametrize("args, words", [
+    (("-o", "x.png", "--animate", "0:1"), "a .gif"),
+    (("-o", "x.gif", "--animate", "1:0"), "START < END"),
+    (("-o", "x.gif", "--animate", "soon"), "START:END"),
+])
+def test_bad_animation_requests_are_usage_errors(tmp_path, args, words):
+    args = tuple(str(tmp_path / a) if a.startswith("x.") else a for a in args)
+    r = matc("preview", str(PULSE), "--size", "8", *args, text=True)
+    assert r.returncode == 2 and words in r.stderr and "Traceback" not in r.stderr
+    assert not list(tmp_path.iterdir())
+
+
+# --------------------------------------------------------------------------- contact sheets
+
+
+def test_sheet_layout_is_a_near_square_grid_in_reading_order():
+    lay = pv.sheet_layout(10, (64, 48))
+    assert (lay["columns"], lay["rows"]) == (4, 3)
+    assert lay["width"] == 4 * 64 and lay["height"] == 3 * (48 + lay["label"])
+    assert lay["origins"][:5] == [(0, 0), (64, 0), (128, 0), (192, 0), (0, 48 + lay["label"])]
+    assert pv.sheet_layout(3, (10, 10), columns=1)["origins"] == [(0, 0), (0, 22), (0, 44)]
+
+
+def test_sheet_of_a_directory_tiles_each_material_with_its_label(tmp_path):
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    (lib / "a.mat").write_text("material red_one { output color(front: #ff0000) }\n", encoding="utf-8")
+    (lib / "b.mat").write_text("material blue_one { output color(front: #0000ff) }\n"
+                               "material green_one { output color(front: #00ff00) }\n", encoding="utf-8")
+    out = tmp_path / "sheet.png"
+    r = matc("preview", "--sheet", str(out), str(lib), "--size", "40", "--samples", "1", "--light", "none",
+             text=True)
+    assert r.returncode == 0, r.stderr
+    spec, px = read(out)
+    lay = pv.sheet_layout(3, (40, 40))
+    assert (spec.width, spec.height) == (lay["width"], lay["height"])
+    assert spec.get_string_attribute("matc:sheet") == "red_one blue_one green_one"     # file order, then source order
+    for (x, y), channel in zip(lay["origins"], (0, 2, 1)):
+        centre = px[y + 20, x + 20]
+        assert centre[channel] == centre.max() and centre[channel] > 100
+        strip = px[y + 40:y + 40 + lay["label"], x:x + 40]
+        assert strip.max() > 150                            # the label's text is drawn in the strip
+    empty = px[lay["origins"][1][1] + 60:, 40:]           # the missing fourth tile stays background
+    assert (empty == round(pv.SHEET_BACKGROUND * 255)).all()
+
+
+def test_sheet_with_a_broken_material_writes_nothing(tmp_path):
+    (tmp_path / "ok.mat").write_text("material ok { output color(front: #808080) }\n", encoding="utf-8")
+    (tmp_path / "tex.mat").write_text('material tex { output color(front: texture(9, geometry("map_u", "map_v", '
+                                      '""))) }\n', encoding="utf-8")
+    out = tmp_path / "sheet.png"
+    r = matc("preview", "--sheet", str(out), str(tmp_path / "ok.mat"), str(tmp_path / "tex.mat"), "--size", "8",
+             text=True)
+    assert r.returncode == 1 and "[E700]" in r.stderr and not out.exists()
+    with pytest.raises(MatcError):
+        pv.render_sheet([], str(out))
+
+
+@pytest.mark.parametrize("args, words", [
+    ((), "either -o"),
+    (("-o", "a.png", "--sheet", "b.png"), "either -o"),
+    (("--columns", "2", "-o", "a.png"), "--columns is for --sheet"),
+    (("--sheet", "a.gif"), "is a .png"),
+])
+def test_option_rules(tmp_path, args, words):
+    args = tuple(str(tmp_path / a) if a.endswith((".png", ".gif")) else a for a in args)
+    r = matc("preview", str(PULSE), "--size", "8", *args, text=True)
+    assert r.returncode == 2 and words in r.stderr and "Traceback" not in r.stderr
+    r = matc("preview", str(PULSE), str(PULSE), "-o", str(tmp_path / "a.png"), text=True)
+    assert r.returncode == 2 and "--sheet" in r.stderr
+    assert not list(tmp_path.iterdir())
+
+
+# --------------------------------------------------------------------------- the gallery
+
+
+def test_gallery_image_regenerates_byte_for_byte(tmp_path):
+    written = pv.render_gallery(str(tmp_path), sources=[str(STDLIB / "glass.mat")])
+    assert [Path(w).name for w in written] == ["glass.png"]
+    assert (tmp_path / "glass.png").read_bytes() == (GALLERY / "glass.png").read_bytes()
+    spec, _ = read(GALLERY / "glass.png")
+    assert spec.width >= 384 and spec.height >= 384
+
+
+def test_readme_gallery_is_what_the_script_writes():
+    sys.path.insert(0, str(ROOT / "bench"))
+    try:
+        import make_gallery
+    finally:
+        sys.path.pop(0)
+    names, written, captions = [], [], {}
+    for src in make_gallery.sources():
+        for m in compile_paths([src]).program.materials:
+            names.append(m.name)
+            captions[m.name] = make_gallery.summary(src)
+            written.append(str(GALLERY / f"{m.name}.png"))
+            if pv.animated(m):
+                written.append(str(GALLERY / f"{m.name}.gif"))
+    for w in written:
+        assert Path(w).is_file(), f"{w} is missing: run python bench/make_gallery.py"
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    block = text[text.index(make_gallery.START) + len(make_gallery.START) + 1:text.index(make_gallery.END)]
+    assert block == make_gallery.table(written, GALLERY, captions)
