@@ -7,7 +7,6 @@ import math
 import click
 
 from matc import api
-from matc.diagnostics import diag, exit_status
 from matc.limits import MAX_PREVIEW_SIZE, MAX_SAMPLES
 from matc.runtime.tonemap import DEFAULT_CONFIG, DEFAULT_DISPLAY, DEFAULT_VIEW, DisplayTransform
 from matc.commands.common import show
@@ -83,9 +82,7 @@ def command(files, out, sheet, columns, material, label, size, samples, precisio
     from matc.runtime.preview import PreviewSettings, TimeRange
     usage = _usage(files, out, sheet, animate, columns)
     if usage:
-        problem = [diag("E901", usage)]
-        show(problem, color)
-        raise SystemExit(exit_status(problem))
+        raise click.UsageError(usage)
     settings = PreviewSettings(size=size[0], height=size[1], samples=samples, output=label, precision=precision,
                                cutaway=cutaway, display=DisplayTransform(ocio_config, display_, view, exposure),
                                animate=TimeRange(animate[0], animate[1], frames) if animate else None)
