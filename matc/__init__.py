@@ -3,11 +3,11 @@
 The library API (matc.api) is reachable from here, loaded on first use so
 that ``import matc`` stays cheap: ``matc.compile``, ``matc.lint``,
 ``matc.fmt``, ``matc.import_``, ``matc.bake_texture``, ``matc.render_preview``,
-``matc.bench``, ``matc.Source``, ``matc.ContextOptions``, ``matc.BakeSettings``, ``matc.exit_status``.
+``matc.render_sheet``, ``matc.bench``, ``matc.Source``, ``matc.ContextOptions``, ``matc.BakeSettings``, ``matc.exit_status``.
 (fmt, bake_texture and render_preview are verbs, as the commands are.)"""
 __version__ = "0.1.0"
 
-_API = ("compile", "lint", "fmt", "import_", "bake_texture", "render_preview", "bench", "Source",
+_API = ("compile", "lint", "fmt", "import_", "bake_texture", "render_preview", "render_sheet", "bench", "Source",
         "ContextOptions", "exit_status")
 #: Loaded only when asked for: the bake settings bring numpy.
 _RUNTIME = {"BakeSettings": "matc.runtime.bake"}

@@ -176,3 +176,11 @@ def test_readme_gallery_is_what_the_script_writes():
     text = (ROOT / "README.md").read_text(encoding="utf-8")
     block = text[text.index(make_gallery.START) + len(make_gallery.START) + 1:text.index(make_gallery.END)]
     assert block == make_gallery.table(written, GALLERY, captions)
+
+
+def test_library_sheet_call(tmp_path):
+    import matc
+    out = tmp_path / "s.png"
+    res = matc.render_sheet([str(STDLIB / "glass.mat"), str(STDLIB / "toon.mat")], str(out),
+                            settings=pv.PreviewSettings(size=16, samples=1))
+    assert res.ok and res.exit_status() == 0 and res.materials == ["glass", "toon"] and out.is_file()

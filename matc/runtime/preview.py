@@ -25,18 +25,26 @@ The scene (all of it documented in matc-preview(1)):
   colour its refracted ray meets: the evaluator's own refraction formula
   (eta = 1/ior, total internal reflection mirrors the ray) traced from the
   surface point to the backdrop plane, mixed with the checker's mean colour by
-  normal_falloff (the evaluator's blur rule).  Rays that never reach the
-  backdrop see its mean colour.  So clear glass (ior 1) shows the checker
-  exactly as around the sphere, and a higher ior bends it.  Reflection and
-  ambient light still see the context's environment.
+  normal_falloff (the evaluator's blur rule).  Rays trapped inside see its
+  mean colour, rays leaving away from the backdrop the environment.  So clear
+  glass (ior 1) shows the checker exactly as around the sphere, and a higher
+  ior bends it.  Reflection and ambient light see the context's environment.
 * Lights (unless the context gives others): a key light from the upper left
   front and a weaker light from behind, so that back-lit (back_*) lights
-  show on the inside; the uniform environment of the bake context (0.2).
+  show on the inside.  The environment (unless the context gives another than
+  the bake's uniform default): the studio image (matc.runtime.studio), whose
+  soft boxes sit in the lights' directions, so a mirror's highlight is where
+  the diffuse shading is brightest.  An image environment that is not a
+  readable, finite, 2:1 lat-long image is E703.
 * Antialiasing: ``samples`` (a square) stratified samples per pixel, box
   filtered.  NaN pixels are drawn magenta so that they cannot hide.
 
-PNG output is 8-bit sRGB; EXR is linear half float.  Output bytes depend
-only on the inputs (no time stamps), and files are written atomically.
+PNG and GIF output go through an OpenColorIO display transform
+(matc.runtime.tonemap; ACES 2.0 SDR by default), recorded in the metadata;
+EXR is linear half float.  ``settings.animate`` makes a GIF of frames over a
+time range; ``render_sheet`` draws many materials as one labelled contact
+sheet.  Output bytes depend only on the inputs (no time stamps), and files
+are written atomically.
 """
 from __future__ import annotations
 
