@@ -238,3 +238,21 @@ def test_a_good_user_environment_changes_the_picture(tmp_path):
     _, pb = read(b)
     r, c = world_to_pixel(-0.9, 0.0, 24)            # the rim reflects the environment at a grazing angle
     assert pb[r, c, 0] > pb[r, c, 2] and not np.array_equal(pa, pb)
+
+
+def test_an_hdr_environment_and_the_studio_spelling_in_bake(tmp_path):
+    hdr = tmp_path / "studio.hdr"
+    buf = oiio.ImageBuf(np.ascontiguousarray(studio.studio_pixels()))
+    assert buf.write(str(hdr))
+    out = tmp_path / "p.png"
+    r = matc("preview", str(STDLIB / "glass.mat"), "-o", str(out), "--size", "16", "--samples", "1",
+             "--environment", f"image:{hdr}", text=True)
+    assert r.returncode == 0, r.stderr
+    baked = tmp_path / "b.exr"
+    src = tmp_path / "r.mat"
+    src.write_text("material r { output color(front: reflection()) }\n", encoding="utf-8")
+    r = matc("bake", str(src), "-o", str(baked), "--size", "4", "--environment", "studio", text=True)
+    assert r.returncode == 0, r.stderr
+    # head-on, the plane reflects the studio's zenith (behind the preview's camera): the room's ceiling-floor mix
+    got = np.asarray(oiio.ImageBuf(str(baked)).getpixel(2, 2))
+    assert 0.0 < got[0] < 1.0
