@@ -107,9 +107,10 @@ class Image:
 
 
 def srgb_to_linear(c):
-    c = np.asarray(c, dtype=np.float32)
-    return np.where(c <= 0.04045, c / np.float32(12.92),
-                    ((c + np.float32(0.055)) / np.float32(1.055)) ** np.float32(2.4)).astype(np.float32)
+    """The sRGB decoding curve, in float64 rounded once to float32 (numpy's
+    float32 power differs in the last bit between CPUs)."""
+    c = np.asarray(c, dtype=np.float32).astype(np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
 
 
 _IMAGES: dict = {}
@@ -390,13 +391,14 @@ class _Evaluator(NoiseMath):
         """The image's irradiance coefficients, in float64, each rounded once."""
         return tuple(self.cvec(k) for k in image_irradiance(load_image(self.ctx.environment.file or "")))
 
-    @staticmethod
-    def atan2(y, x):
-        return np.arctan2(y, x)
+    # atan2 and asin (an image environment's look-up) are taken in float64 and
+    # rounded once: numpy's float32 loops for them differ in the last bit
+    # between CPUs (AVX-512 against baseline SIMD), and a picture must not.
+    def atan2(self, y, x):
+        return np.arctan2(np.asarray(y, np.float64), np.asarray(x, np.float64)).astype(self.dt)
 
-    @staticmethod
-    def asin(x):
-        return np.arcsin(x)
+    def asin(self, x):
+        return np.arcsin(np.asarray(x, np.float64)).astype(self.dt)
 
     @staticmethod
     def image_size(img: Image):
