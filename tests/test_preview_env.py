@@ -256,3 +256,34 @@ def test_an_hdr_environment_and_the_studio_spelling_in_bake(tmp_path):
     # head-on, the plane reflects the studio's zenith (behind the preview's camera): the room's ceiling-floor mix
     got = np.asarray(oiio.ImageBuf(str(baked)).getpixel(2, 2))
     assert 0.0 < got[0] < 1.0
+
+
+def test_pictures_do_not_depend_on_numpys_simd_loops(tmp_path):
+    """The same environment look-ups and sRGB decoding, bit for bit, with
+    numpy's CPU-specific loops (AVX2, AVX-512 ...) turned off: its float32
+    atan2, asin and power differ in the last bit between them."""
+    import os
+    import subprocess
+    import sys
+    try:
+        from numpy._core import _multiarray_umath as umath
+    except ImportError:                                  # numpy 1
+        from numpy.core import _multiarray_umath as umath
+    found = [f for f in umath.__cpu_dispatch__ if umath.__cpu_features__.get(f)]
+    if not found:
+        pytest.skip("numpy dispatches to no CPU-specific loops here")
+    script = ("import hashlib, numpy as np\n"
+              "from matc.runtime import preview as pv\n"
+              "from matc.runtime.evaluate import environment_along, srgb_to_linear\n"
+              "d = np.random.default_rng(5).normal(size=(200000, 3))\n"
+              "d /= np.linalg.norm(d, axis=1, keepdims=True)\n"
+              "env = environment_along(pv.preview_context(), d, np.float32)\n"
+              "lin = srgb_to_linear(np.random.default_rng(6).random(200000, dtype=np.float32))\n"
+              "print(hashlib.sha256(env.tobytes() + lin.tobytes()).hexdigest())\n")
+    digests = []
+    for extra in ({}, {"NPY_DISABLE_CPU_FEATURES": " ".join(found)}):
+        env = {**os.environ, "PYTHONPATH": str(ROOT), **extra}
+        r = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        digests.append(r.stdout.strip())
+    assert digests[0] == digests[1]
