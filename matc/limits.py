@@ -32,6 +32,8 @@ MAX_ROW_SAMPLES = 1 << 18
 #: Side of a preview, which holds its whole image (float64 RGB, 24 bytes a
 #: pixel: 400 MB at this size).
 MAX_PREVIEW_SIZE = 4096
+#: Frames of an animated preview (matc preview --frames): each is a whole preview.
+MAX_PREVIEW_FRAMES = 600
 #: Longest diagnostic message shown (it may quote a path or a list of them).
 MAX_MESSAGE_CHARS = 1000
 #: Notes shown under one diagnostic (the rest are counted).

@@ -7,7 +7,7 @@ import math
 import click
 
 from matc import api
-from matc.limits import MAX_PREVIEW_SIZE, MAX_SAMPLES
+from matc.limits import MAX_PREVIEW_FRAMES, MAX_PREVIEW_SIZE, MAX_SAMPLES
 from matc.runtime.tonemap import DEFAULT_CONFIG, DEFAULT_DISPLAY, DEFAULT_VIEW, DisplayTransform
 from matc.commands.common import show
 from matc.commands.options import (FINITE, INPUT_KINDS, LABEL_RENAMES, SIZE, RenamedOptions, color_option,
@@ -60,7 +60,7 @@ class Span(click.ParamType):
 @click.option("--exposure", type=FINITE, default=0.0, show_default=True,
               help="Stops of exposure applied to the linear light before the display transform.")
 @click.option("--animate", type=Span(), help="An animated GIF over the times START:END (the end excluded).")
-@click.option("--frames", type=click.IntRange(1, 600), default=24, show_default=True,
+@click.option("--frames", type=click.IntRange(1, MAX_PREVIEW_FRAMES), default=24, show_default=True,
               help="Frames of --animate, played in real time.")
 @context_options
 @click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True)

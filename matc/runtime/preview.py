@@ -63,7 +63,7 @@ from matc.diagnostics import MatcError, diag
 from matc.display import display
 from matc.runtime.evaluate import evaluate, image_size_problems, needed, output_root, sample_offsets
 from matc.ir.fragments import Animation, Geometry, Material, Transparency
-from matc.limits import MAX_PREVIEW_SIZE
+from matc.limits import MAX_PREVIEW_FRAMES as MAX_FRAMES, MAX_PREVIEW_SIZE
 
 VIEW_HALF = 1.15            # half the image's extent in world units: a margin around the sphere
 CHECKER_CELLS = 8           # checker cells across the image
@@ -83,7 +83,6 @@ PREVIEW_LIGHTS = (
 
 PRECISIONS = {"float32": np.float32, "float64": np.float64}
 CUTAWAY = ("auto", "always", "never")
-MAX_FRAMES = 600            # an animation's frames: each is a whole preview
 
 
 @dataclass(frozen=True)
