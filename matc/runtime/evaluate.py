@@ -430,6 +430,58 @@ class _Evaluator(NoiseMath):
         return tuple(self.arr(c) if isinstance(c, float) else c for c in out)
 
 
+@dataclass(frozen=True)
+class _Step:
+    fid: int
+    frag: Fragment
+    constant: Optional[tuple]       # the folder's value in the evaluation dtype, or None
+    frees: tuple                    # the values nobody reads after this step
+
+
+_PLANS: dict = {}   # (id(material), id(context), output, side, dtype) -> (material, context, steps)
+
+
+def _plan(material: Material, output: str, side: str, context: BakeContext, dt) -> tuple[int, tuple]:
+    """(root, steps) of an evaluation: the fragments in order, each with its
+    constant (-O0 shows what -O1 shows) and the values to free after it.  The
+    same for every band of a bake, so it is made once per material, output,
+    side, context and dtype (kept for the last few; the key's objects are held,
+    so their ids stay theirs)."""
+    key = (id(material), id(context), output, side, dt)
+    got = _PLANS.get(key)
+    if got is not None and got[0] is material and got[1] is context:
+        return got[2]
+    root = output_root(material, output, side)
+    order = needed(material, root, context)
+    frags = material.fragments
+    reads_of = {fid: reads(frags[fid], fid, context) for fid in order}
+    last_reader: dict[int, int] = {}
+    for fid in order:
+        for r in reads_of[fid]:
+            last_reader[r] = fid
+    frees: dict[int, list] = {}
+    for r, fid in last_reader.items():
+        if r != root:
+            frees.setdefault(fid, []).append(r)
+    consts = constant_values(material)
+    steps = tuple(_Step(fid, frags[fid], _rounded(consts[fid], dt) if fid in consts else None,
+                        tuple(frees.get(fid, ()))) for fid in order)
+    if len(_PLANS) >= 8:
+        _PLANS.clear()
+    _PLANS[key] = (material, context, (root, steps))
+    return root, steps
+
+
+def _rounded(values: tuple, dt) -> tuple:
+    """A constant triple in ``dt``, rounded once; channels of the same bits are
+    one object, so that matc.semantics.xp.channelwise computes a grey input's
+    channels once."""
+    with np.errstate(all="ignore"):
+        rounded = [dt.type(x) for x in values]
+    first: dict = {}
+    return tuple(first.setdefault(x.tobytes(), x) for x in rounded)
+
+
 def evaluate(material: Material, output: str = "color", side: str = "front", *, points: Mapping,
              context: Optional[BakeContext] = None, dtype=np.float32) -> np.ndarray:
     """The value of ``material``'s ``output`` on ``side`` at every point: an
@@ -440,25 +492,15 @@ def evaluate(material: Material, output: str = "color", side: str = "front", *, 
     if dt not in (np.dtype(np.float32), np.dtype(np.float64)):
         raise MatcError([diag("E901", f"precision must be float32 or float64, not {dt}")])
     n = len(np.atleast_1d(points["u"]))
-    root = output_root(material, output, side)
-    order = needed(material, root, context)
-    users: dict[int, int] = {}
-    frags = material.fragments
-    for fid in order:
-        for r in reads(frags[fid], fid, context):
-            users[r] = users.get(r, 0) + 1
+    root, steps = _plan(material, output, side, context, dt)
     ev = _Evaluator(material, points, context, dt)
-    consts = constant_values(material)
     vals: dict[int, tuple] = {}
     with np.errstate(all="ignore"):
-        for fid in order:
-            frag = frags[fid]
-            # what the folder computes (float64), rounded once: -O0 shows what -O1 shows
-            vals[fid] = ev.cvec(consts[fid]) if fid in consts else ev.fragment(fid, frag, vals)
-            for r in reads(frag, fid, context):     # free what nobody reads any more
-                users[r] -= 1
-                if users[r] == 0 and r != root:
-                    del vals[r]
+        for step in steps:
+            c = step.constant
+            vals[step.fid] = c if c is not None else ev.fragment(step.fid, step.frag, vals)
+            for r in step.frees:        # free what nobody reads any more
+                del vals[r]
         out = np.empty((n, 3), dtype=dt)
         for i, c in enumerate(vals[root]):
             out[:, i] = c

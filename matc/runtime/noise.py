@@ -74,9 +74,17 @@ def _point_tables(dtype):
     return got
 
 
+def _at(table, index):
+    """``table[index]`` for indices in range by construction (every hash here
+    is masked or bounded by its table): ``take``'s wrap mode leaves such an
+    index as it is and skips the bounds check's error path, a quarter faster
+    than indexing."""
+    return table.take(index, mode="wrap")
+
+
 def hash3(i, j, k):
     """Perlin's lattice hash of integer cells (arrays of ints in 0..255, any shape)."""
-    return _PERM[(_PERM[(_PERM[i & 255] + j) & 255] + k) & 255]
+    return _at(_PERM, _at(_PERM, _at(_PERM, i & 255) + j & 255) + k & 255)
 
 
 def _lattice(c):
@@ -166,9 +174,24 @@ def _lerp_into(t, a, b):
     return b
 
 
+_PLANE_TABLES: dict = {}
+
+
 def _plane_tables(zi, zf, dtype):
     """For a constant z: per row hash n (P[xi] + yi, plus dj) and dk, the corner's
-    x and y gradients and its z term gz * (zf - dk), as 512-entry tables."""
+    x and y gradients and its z term gz * (zf - dk), as 512-entry tables.  A
+    bake's plane has one z in every band: made once (keyed by zf's bits, so
+    -0.0 keeps its own)."""
+    key = (zi, dtype, zf.tobytes())
+    got = _PLANE_TABLES.get(key)
+    if got is None:
+        if len(_PLANE_TABLES) >= 64:
+            _PLANE_TABLES.clear()
+        got = _PLANE_TABLES[key] = _make_plane_tables(zi, zf, dtype)
+    return got
+
+
+def _make_plane_tables(zi, zf, dtype):
     gx, gy, gz = _grad_tables(dtype)
     n = np.arange(2 * PERIOD - 1)
     out = {}
@@ -177,6 +200,19 @@ def _plane_tables(zi, zf, dtype):
             h = _PERM2[_PERM2[n + dj] + zi + dk]
             out[dj, dk] = (gx[h], gy[h], gz[h] * (zf - dtype.type(dk)))
     return out
+
+
+_SOLID_TABLES: dict = {}
+
+
+def _solid_tables(dtype):
+    """For a z that varies: per dk and axis, the gradient of P2[n + dk] for
+    each n (512 entries), made once per dtype."""
+    got = _SOLID_TABLES.get(dtype)
+    if got is None:
+        grads = _grad_tables(dtype)
+        got = _SOLID_TABLES[dtype] = (tuple(g[_PERM2] for g in grads), tuple(g[_PERM2_NEXT] for g in grads))
+    return got
 
 
 def perlin(x, y, z, dtype=np.float64) -> np.ndarray:
@@ -193,9 +229,9 @@ def perlin(x, y, z, dtype=np.float64) -> np.ndarray:
         u, v, w = _fade_fast(xf), _fade_fast(yf), _fade_fast(zf)
         one = dtype.type(1)
         P, P_next = _PERM2, _PERM2_NEXT
-        a = P[xi]
+        a = _at(P, xi)
         a += yi
-        b = P_next[xi]
+        b = _at(P_next, xi)
         b += yi
         xs = (xf, xf - one)
         ys = (yf, yf - one)
@@ -205,17 +241,16 @@ def perlin(x, y, z, dtype=np.float64) -> np.ndarray:
             def corner(di, dj, dk):
                 gx, gy, gz_term = tables[dj, dk]
                 r = row[di]
-                t = gx[r]
+                t = _at(gx, r)
                 t *= xs[di]
-                s = gy[r]
+                s = _at(gy, r)
                 s *= ys[dj]
                 t += s
-                t += gz_term[r]
+                t += _at(gz_term, r)
                 return t
         else:
-            grads = _grad_tables(dtype)
-            g_at = (tuple(g[P] for g in grads), tuple(g[P_next] for g in grads))   # [dk][axis][n]
-            rows = {(0, 0): P[a], (0, 1): P_next[a], (1, 0): P[b], (1, 1): P_next[b]}
+            g_at = _solid_tables(dtype)
+            rows = {(0, 0): _at(P, a), (0, 1): _at(P_next, a), (1, 0): _at(P, b), (1, 1): _at(P_next, b)}
             for r in rows.values():
                 r += zi
             zs = (zf, zf - one)
@@ -223,12 +258,12 @@ def perlin(x, y, z, dtype=np.float64) -> np.ndarray:
             def corner(di, dj, dk):
                 r = rows[di, dj]
                 gx, gy, gz = g_at[dk]
-                t = gx[r]
+                t = _at(gx, r)
                 t *= xs[di]
-                s = gy[r]
+                s = _at(gy, r)
                 s *= ys[dj]
                 t += s
-                s = gz[r]
+                s = _at(gz, r)
                 s *= zs[dk]
                 t += s
                 return t
@@ -255,13 +290,13 @@ def point(x, y, z, dtype=np.float64) -> np.ndarray:
             for dj in (-1, 0, 1):
                 for di in (-1, 0, 1):
                     h = hash3(xi + di, yi + dj, zi + dk)
-                    dx = (dtype.type(di) + jx[h]) - xf
-                    dy = (dtype.type(dj) + jy[h]) - yf
-                    dz = (dtype.type(dk) + jz[h]) - zf
+                    dx = (dtype.type(di) + _at(jx, h)) - xf
+                    dy = (dtype.type(dj) + _at(jy, h)) - yf
+                    dz = (dtype.type(dk) + _at(jz, h)) - zf
                     d = dx * dx + dy * dy + dz * dz
                     closer = d < best
                     best = np.where(closer, d, best)
-                    value = np.where(closer, cellv[h], value)
+                    value = np.where(closer, _at(cellv, h), value)
         return _finish(np.clip(value, dtype.type(0), dtype.type(1)), finite, dtype)
 
 

@@ -5,6 +5,12 @@ from __future__ import annotations
 import numpy as np
 
 
+#: up to this many ramp positions, segment counts them (n comparisons) rather
+#: than search (NaN: no position is <= it, so -1, where searchsorted puts it
+#: past the end, also -1)
+_FEW_POSITIONS = 16
+
+
 class NumpyMath:
     """matc.semantics.xp's operations on numpy arrays of ``dtype``."""
 
@@ -76,7 +82,12 @@ class NumpyMath:
         v = np.asarray(v)
         if pos.size >= 2 and bool(np.all(pos[1:] >= pos[:-1])):
             # non-decreasing (no NaN): the last i with pos[i] <= v is the one segment holding v
-            i = np.searchsorted(pos, v, side="right") - 1
+            if pos.size <= _FEW_POSITIONS:
+                i = -1 + (pos[0] <= v)      # counting is searchsorted's answer, faster when few
+                for p in pos[1:]:
+                    i += p <= v
+            else:
+                i = np.searchsorted(pos, v, side="right") - 1
             return np.where(i >= len(pos) - 1, -1, i)
         i = np.full(v.shape, -1, dtype=np.int64)
         for k in range(len(pos) - 2, -1, -1):   # descending, so the first segment wins

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from matc.ir.fragments import Blender, BlendType, Clamp, Color, Matrix
+from matc.semantics.xp import channelwise
 
 
 def color_value(xp, frag: Color, inputs):
@@ -58,7 +59,7 @@ def blender_reads(frag: Blender, context=None) -> tuple:
 def blend(xp, frag: Blender, a, b, c):
     """``a``, ``b``, ``c``: triples (missing links read as black)."""
     op = BLEND_OPS[frag.type].channel
-    return tuple(op(xp, a[i], b[i], c[i]) for i in range(3))
+    return channelwise(lambda ai, bi, ci: op(xp, ai, bi, ci), a, b, c)
 
 
 def blender_value(xp, frag: Blender, inputs):

@@ -103,3 +103,21 @@ BLACK = (0.0, 0.0, 0.0)
 def dot(a, b):
     """a.b summed left to right (the order every namespace computes)."""
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def channelwise(f, *triples) -> tuple:
+    """``(f(a[0], b[0], ...), f(a[1], b[1], ...), f(a[2], b[2], ...))`` of the
+    triples a, b, ...: a channel whose operands are the very objects of an
+    earlier channel's (a grey noise times a grey constant) is that channel's
+    value, computed once, since every operation is pure.  The evaluator's
+    arrays gain (a third of the work on grey values); Python floats and the
+    recorder, which prints one node per value anyway, get the same values."""
+    done: dict = {}
+    out = []
+    for i in range(3):
+        args = tuple(t[i] for t in triples)
+        key = tuple(map(id, args))
+        if key not in done:
+            done[key] = f(*args)
+        out.append(done[key])
+    return tuple(out)
