@@ -74,12 +74,12 @@ def _point_tables(dtype):
     return got
 
 
-def _at(table, index):
-    """``table[index]`` for indices in range by construction (every hash here
-    is masked or bounded by its table): ``take``'s wrap mode leaves such an
-    index as it is and skips the bounds check's error path, a quarter faster
-    than indexing."""
-    return table.take(index, mode="wrap")
+def _at(table, index, out=None):
+    """``table[index]`` (into ``out``, of index's shape, where given) for indices
+    in range by construction (every hash here is masked or bounded by its
+    table): ``take``'s wrap mode leaves such an index as it is and skips the
+    bounds check's error path, a quarter faster than indexing."""
+    return table.take(index, mode="wrap", out=out)
 
 
 def hash3(i, j, k):
@@ -235,6 +235,10 @@ def perlin(x, y, z, dtype=np.float64) -> np.ndarray:
         b += yi
         xs = (xf, xf - one)
         ys = (yf, yf - one)
+        del xi, yi
+        # one scratch array for every corner's second and third terms: it stays
+        # in the core's cache, where a new temporary each time would not
+        scratch = np.empty(shape, dtype) if shape else None
         if np.ndim(zf) == 0:
             tables, row = _plane_tables(int(zi), zf, dtype), (a, b)
 
@@ -243,10 +247,10 @@ def perlin(x, y, z, dtype=np.float64) -> np.ndarray:
                 r = row[di]
                 t = _at(gx, r)
                 t *= xs[di]
-                s = _at(gy, r)
+                s = _at(gy, r, scratch)
                 s *= ys[dj]
                 t += s
-                t += _at(gz_term, r)
+                t += _at(gz_term, r, scratch)
                 return t
         else:
             g_at = _solid_tables(dtype)
@@ -260,10 +264,10 @@ def perlin(x, y, z, dtype=np.float64) -> np.ndarray:
                 gx, gy, gz = g_at[dk]
                 t = _at(gx, r)
                 t *= xs[di]
-                s = _at(gy, r)
+                s = _at(gy, r, scratch)
                 s *= ys[dj]
                 t += s
-                s = _at(gz, r)
+                s = _at(gz, r, scratch)
                 s *= zs[dk]
                 t += s
                 return t
