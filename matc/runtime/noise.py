@@ -221,8 +221,8 @@ def perlin(x, y, z, dtype=np.float64) -> np.ndarray:
     with np.errstate(all="ignore"):
         x, y, z = (np.asarray(c, dtype=dtype) for c in (x, y, z))
         shape = np.broadcast_shapes(x.shape, y.shape, z.shape)
-        x, y = np.broadcast_to(x, shape), np.broadcast_to(y, shape)
-        if z.ndim:
+        x, y = (c if c.shape == shape else np.broadcast_to(c, shape) for c in (x, y))
+        if z.ndim and z.shape != shape:
             z = np.broadcast_to(z, shape)
         x, y, z, finite = _wrapped((x, y, z), dtype)
         (xi, xf), (yi, yf), (zi, zf) = _fraction(x), _fraction(y), _fraction(z)

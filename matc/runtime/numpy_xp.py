@@ -72,12 +72,13 @@ class NumpyMath:
     @staticmethod
     def where(cond, a, b):
         # Mostly the condition is the same at every point (no NaN here, no point
-        # past the ramp's end): then it picks one side whole, which any() and
-        # all() find in a tenth of where's time.  That side is the answer as it
+        # past the ramp's end): then it picks one side whole, which counting
+        # finds in a tenth of where's time.  That side is the answer as it
         # is (values are never changed in place) where it already has the
         # result's shape and dtype.
         if isinstance(cond, np.ndarray) and cond.ndim:
-            pick = b if not cond.any() else a if cond.all() else None
+            true = np.count_nonzero(cond)
+            pick = b if true == 0 else a if true == cond.size else None
             if isinstance(pick, np.ndarray) and pick.shape == cond.shape and pick.dtype == np.result_type(a, b):
                 return pick
         return np.where(cond, a, b)

@@ -107,17 +107,12 @@ def dot(a, b):
 
 def channelwise(f, *triples) -> tuple:
     """``(f(a[0], b[0], ...), f(a[1], b[1], ...), f(a[2], b[2], ...))`` of the
-    triples a, b, ...: a channel whose operands are the very objects of an
-    earlier channel's (a grey noise times a grey constant) is that channel's
-    value, computed once, since every operation is pure.  The evaluator's
-    arrays gain (a third of the work on grey values); Python floats and the
-    recorder, which prints one node per value anyway, get the same values."""
-    done: dict = {}
-    out = []
-    for i in range(3):
-        args = tuple(t[i] for t in triples)
-        key = tuple(map(id, args))
-        if key not in done:
-            done[key] = f(*args)
-        out.append(done[key])
-    return tuple(out)
+    triples a, b, ...; where every triple is grey (its channels one object: a
+    noise, a grey constant) that is one value, computed once, since every
+    operation is pure.  The evaluator's arrays gain (a third of the work on
+    grey values); Python floats and the recorder, which prints one node per
+    value anyway, get the same values."""
+    if all(t[0] is t[1] is t[2] for t in triples):
+        v = f(*(t[0] for t in triples))
+        return (v, v, v)
+    return tuple(f(*(t[i] for t in triples)) for i in range(3))
