@@ -235,10 +235,17 @@ def to_channels(rgb: np.ndarray, settings: BakeSettings) -> np.ndarray:
 
 
 def _workers() -> int:
+    """$MATC_BAKE_THREADS, else 1.  numpy lets go of the GIL only inside each
+    operation, which on a cache-sized band lasts microseconds, less than a
+    waiting thread takes to wake: a second thread mostly waits for the GIL and
+    costs CPU handing it over.  Measured on 2 cores (2048² marble, runs
+    interleaved): 1 thread 0.53 s, 2 threads 0.61 s at a load of 4; 1.18 s and
+    1.65 s at 6; half the plane on a quiet machine, before the evaluator's
+    shortcuts: 0.34 s and 0.52 s."""
     env = os.environ.get("MATC_BAKE_THREADS")
     if env and env.isdigit() and int(env) > 0:
         return int(env)
-    return max(1, min(8, os.cpu_count() or 1))
+    return 1
 
 
 @dataclass
@@ -289,8 +296,8 @@ def bake_bands(material: Material, settings: BakeSettings, context: Optional[Bak
     ``started``: the engine already set up (start_engine), closed here at the
     end; by default the settings' engine.  ``band_points``: points per band
     (default: what the engine prefers).  A thread-safe engine's bands are
-    evaluated on ``threads`` worker threads (default: the CPU count, at most
-    8, or $MATC_BAKE_THREADS); numpy releases the GIL in its loops.  Each
+    evaluated on ``threads`` worker threads (default: $MATC_BAKE_THREADS, else
+    one, see _workers); numpy releases the GIL in its loops.  Each
     band is computed on its own, so the result does not depend on the thread
     count, and at most two bands per thread are in flight, so memory stays
     bounded."""
