@@ -94,3 +94,13 @@ def test_plan_is_per_context_and_dtype():
         assert evaluate(m, points=pts, context=a)[0].tolist() == [1.0, np.float32(0.1), np.float32(0.2)]
         assert evaluate(m, points=pts, context=b)[0].tolist() == [2.0, 2.0, 2.0]
         assert evaluate(m, points=pts, context=a, dtype=np.float64)[0].tolist() == [1.0, 0.1, 0.2]
+
+
+def test_numpy_bands_run_on_one_thread_unless_asked(monkeypatch):
+    from matc.runtime import bake
+    monkeypatch.delenv("MATC_BAKE_THREADS", raising=False)
+    assert bake._workers() == 1
+    monkeypatch.setenv("MATC_BAKE_THREADS", "3")
+    assert bake._workers() == 3
+    monkeypatch.setenv("MATC_BAKE_THREADS", "many")
+    assert bake._workers() == 1
