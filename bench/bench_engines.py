@@ -9,7 +9,8 @@ so that load from other processes falls on all of them alike:
 * bare GL: the compute form's dispatch over the whole plane plus its
   read-back (gl_engine.bake_image_gl's run time; shader compiled before);
 * gl engine: bake.bake_array with engine gl (compute form, band by band);
-* numpy: bake.bake_array with the numpy evaluator (its worker threads);
+* numpy: bake.bake_array with the numpy evaluator (its worker threads: one
+  unless $MATC_BAKE_THREADS says more);
 * matc bake: the whole command with its default engine (auto), a half EXR,
   in a fresh interpreter (python start, imports, compile, GLSL, shader
   compile, bake, write) and in-process (cli main, the interpreter warm).

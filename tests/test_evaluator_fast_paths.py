@@ -104,3 +104,16 @@ def test_numpy_bands_run_on_one_thread_unless_asked(monkeypatch):
     assert bake._workers() == 3
     monkeypatch.setenv("MATC_BAKE_THREADS", "many")
     assert bake._workers() == 1
+
+
+def test_bands_on_several_threads_are_the_bands_on_one():
+    from matc.runtime.bake import BakeSettings, bake_bands
+    from matc.compiler import compile_paths
+    from pathlib import Path
+    (m,) = compile_paths([str(Path(__file__).resolve().parent.parent / "stdlib_materials" / "marble.mat")]) \
+        .program.materials
+    s = BakeSettings(width=64, height=40)
+    one = [(y0, y1, px) for y0, y1, px in bake_bands(m, s, band_points=64 * 3, threads=1)]
+    three = [(y0, y1, px) for y0, y1, px in bake_bands(m, s, band_points=64 * 3, threads=3)]
+    assert [b[:2] for b in one] == [b[:2] for b in three] and len(one) == 14
+    assert all(np.array_equal(bits(a[2]), bits(b[2])) for a, b in zip(one, three))
