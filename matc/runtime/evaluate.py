@@ -42,8 +42,10 @@ environment, each rounded once to float32.
 All numpy floating-point warnings are silenced: IEEE results (inf, NaN) are
 the documented values, see matc-language(7), section SEMANTICS.
 
-``evaluate`` keeps no state between calls (images are cached by path and
-mtime), so bands may be evaluated on several threads at once.  For a surface
+``evaluate`` keeps no state between calls but caches (images by path and
+mtime; the evaluation plan, made once per material, output, side, context and
+dtype, which every band of a bake shares), so bands may be evaluated on
+several threads at once.  For a surface
 other than the bake plane (``matc preview``'s sphere), build the points
 yourself: ``{"u", "v", "position", "normal", "eye", "view"}`` plus any
 ``"layer:NAME"``; ``plane_points`` computes its u and v in float64 and rounds
