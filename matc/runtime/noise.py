@@ -133,8 +133,8 @@ def _finish(value, finite, dtype):
 # of corner (i+di, j+dj, k+dk) is P[P[P[i+di]+j+dj]+k+dk]; with P2 (the table
 # twice) and P2 shifted by one, no index needs a mask or an addition of 1.  A
 # constant z (noise over a plane: the bake's uv mapping) makes the last two
-# look-ups and the z term a function of the row hash alone: 512-entry tables,
-# built per call, replace two of the three gathers a corner would cost.
+# look-ups and the z term a function of the row hash alone: 511-entry tables,
+# made once per z, replace two of the three gathers a corner would cost.
 _PERM2_NEXT = np.concatenate([_PERM2[1:], _PERM2[:1]])     # [n] == _PERM2[n + 1]
 
 
