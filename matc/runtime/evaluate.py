@@ -45,8 +45,10 @@ environment, each rounded once to float32.
 All numpy floating-point warnings are silenced: IEEE results (inf, NaN) are
 the documented values, see matc-language(7), section SEMANTICS.
 
-``evaluate`` keeps no state between calls (images are cached by path and
-mtime), so bands may be evaluated on several threads at once.  For a surface
+``evaluate`` keeps no state between calls but caches (images by path and
+mtime; the evaluation plan, made once per material, output, side, context and
+dtype, which every band of a bake shares), so bands may be evaluated on
+several threads at once.  For a surface
 other than the bake plane (``matc preview``'s sphere), build the points
 yourself: ``{"u", "v", "position", "normal", "eye", "view"}`` plus any
 ``"layer:NAME"``; ``plane_points`` computes its u and v in float64 and rounds
@@ -445,6 +447,63 @@ class _Evaluator(NoiseMath):
         return tuple(self.arr(c) if isinstance(c, float) else c for c in out)
 
 
+@dataclass(frozen=True)
+class _Step:
+    fid: int
+    frag: Fragment
+    constant: Optional[tuple]       # the folder's value in the evaluation dtype, or None
+    frees: tuple                    # the values nobody reads after this step
+
+
+_PLANS: dict = {}   # (id(material), id(context), roots, dtype) -> (material, context, steps)
+
+
+def _plan(material: Material, roots: tuple, context: BakeContext, dt) -> tuple:
+    """The steps of an evaluation of fragments ``roots``: the fragments they
+    need in order (each once, whichever roots need it), each with its
+    constant (-O0 shows what -O1 shows) and the values to free after it (never
+    a root's).  The same for every band of a bake, so it is made once per
+    material, roots, context and dtype (kept for the last few; the key's
+    objects are held, so their ids stay theirs)."""
+    key = (id(material), id(context), roots, dt)
+    got = _PLANS.get(key)
+    if got is not None and got[0] is material and got[1] is context:
+        return got[2]
+    order: list[int] = []
+    seen: set = set()
+    for root in roots:          # each list has inputs first, so their union does too
+        for fid in needed(material, root, context):
+            if fid not in seen:
+                seen.add(fid)
+                order.append(fid)
+    frags = material.fragments
+    last_reader: dict[int, int] = {}
+    for fid in order:
+        for r in reads(frags[fid], fid, context):
+            last_reader[r] = fid
+    frees: dict[int, list] = {}
+    for r, fid in last_reader.items():
+        if r not in roots:
+            frees.setdefault(fid, []).append(r)
+    consts = constant_values(material)
+    steps = tuple(_Step(fid, frags[fid], _rounded(consts[fid], dt) if fid in consts else None,
+                        tuple(frees.get(fid, ()))) for fid in order)
+    if len(_PLANS) >= 8:
+        _PLANS.clear()
+    _PLANS[key] = (material, context, steps)
+    return steps
+
+
+def _rounded(values: tuple, dt) -> tuple:
+    """A constant triple in ``dt``, rounded once; channels of the same bits are
+    one object, so that matc.semantics.xp.channelwise computes a grey input's
+    channels once."""
+    with np.errstate(all="ignore"):
+        rounded = [dt.type(x) for x in values]
+    first: dict = {}
+    return tuple(first.setdefault(x.tobytes(), x) for x in rounded)
+
+
 def evaluate(material: Material, output: str = "color", side: str = "front", *, points: Mapping,
              context: Optional[BakeContext] = None, dtype=np.float32) -> np.ndarray:
     """The value of ``material``'s ``output`` on ``side`` at every point: an
@@ -464,32 +523,16 @@ def evaluate_roots(material: Material, roots, *, points: Mapping, context: Optio
     if dt not in (np.dtype(np.float32), np.dtype(np.float64)):
         raise MatcError([diag("E901", f"precision must be float32 or float64, not {dt}")])
     n = len(np.atleast_1d(points["u"]))
-    roots = list(roots)
-    order: list[int] = []
-    seen: set = set()
-    for root in roots:          # each list has inputs first, so their union does too
-        for fid in needed(material, root, context):
-            if fid not in seen:
-                seen.add(fid)
-                order.append(fid)
-    users: dict[int, int] = {}
-    frags = material.fragments
-    for fid in order:
-        for r in reads(frags[fid], fid, context):
-            users[r] = users.get(r, 0) + 1
-    kept = set(roots)
+    roots = tuple(roots)
+    steps = _plan(material, roots, context, dt)
     ev = _Evaluator(material, points, context, dt)
-    consts = constant_values(material)
     vals: dict[int, tuple] = {}
     with np.errstate(all="ignore"):
-        for fid in order:
-            frag = frags[fid]
-            # what the folder computes (float64), rounded once: -O0 shows what -O1 shows
-            vals[fid] = ev.cvec(consts[fid]) if fid in consts else ev.fragment(fid, frag, vals)
-            for r in reads(frag, fid, context):     # free what nobody reads any more
-                users[r] -= 1
-                if users[r] == 0 and r not in kept:
-                    del vals[r]
+        for step in steps:
+            c = step.constant
+            vals[step.fid] = c if c is not None else ev.fragment(step.fid, step.frag, vals)
+            for r in step.frees:        # free what nobody reads any more
+                del vals[r]
         outs = []
         for root in roots:
             out = np.empty((n, 3), dtype=dt)

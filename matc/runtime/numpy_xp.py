@@ -5,6 +5,12 @@ from __future__ import annotations
 import numpy as np
 
 
+#: up to this many ramp positions, segment counts them (n comparisons) rather
+#: than search (NaN: no position is <= it, so -1, where searchsorted puts it
+#: past the end, also -1)
+_FEW_POSITIONS = 16
+
+
 class NumpyMath:
     """matc.semantics.xp's operations on numpy arrays of ``dtype``."""
 
@@ -65,6 +71,16 @@ class NumpyMath:
 
     @staticmethod
     def where(cond, a, b):
+        # Mostly the condition is the same at every point (no NaN here, no point
+        # past the ramp's end): then it picks one side whole, which counting
+        # finds in a tenth of where's time.  That side is the answer as it
+        # is (values are never changed in place) where it already has the
+        # result's shape and dtype.
+        if isinstance(cond, np.ndarray) and cond.ndim:
+            true = np.count_nonzero(cond)
+            pick = b if true == 0 else a if true == cond.size else None
+            if isinstance(pick, np.ndarray) and pick.shape == cond.shape and pick.dtype == np.result_type(a, b):
+                return pick
         return np.where(cond, a, b)
 
     @staticmethod
@@ -76,7 +92,12 @@ class NumpyMath:
         v = np.asarray(v)
         if pos.size >= 2 and bool(np.all(pos[1:] >= pos[:-1])):
             # non-decreasing (no NaN): the last i with pos[i] <= v is the one segment holding v
-            i = np.searchsorted(pos, v, side="right") - 1
+            if pos.size <= _FEW_POSITIONS:
+                i = -1 + (pos[0] <= v)      # counting is searchsorted's answer, faster when few
+                for p in pos[1:]:
+                    i += p <= v
+            else:
+                i = np.searchsorted(pos, v, side="right") - 1
             return np.where(i >= len(pos) - 1, -1, i)
         i = np.full(v.shape, -1, dtype=np.int64)
         for k in range(len(pos) - 2, -1, -1):   # descending, so the first segment wins
@@ -84,4 +105,5 @@ class NumpyMath:
         return i
 
     def take(self, seq, i):
-        return np.asarray(seq, dtype=self.dtype)[i]
+        # i is in range (the semantics' contract): wrap mode skips the bounds check
+        return np.asarray(seq, dtype=self.dtype).take(i, mode="wrap")

@@ -103,3 +103,16 @@ BLACK = (0.0, 0.0, 0.0)
 def dot(a, b):
     """a.b summed left to right (the order every namespace computes)."""
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def channelwise(f, *triples) -> tuple:
+    """``(f(a[0], b[0], ...), f(a[1], b[1], ...), f(a[2], b[2], ...))`` of the
+    triples a, b, ...; where every triple is grey (its channels one object: a
+    noise, a grey constant) that is one value, computed once, since every
+    operation is pure.  The evaluator's arrays gain (a third of the work on
+    grey values); Python floats and the recorder, which prints one node per
+    value anyway, get the same values."""
+    if all(t[0] is t[1] is t[2] for t in triples):
+        v = f(*(t[0] for t in triples))
+        return (v, v, v)
+    return tuple(f(*(t[i] for t in triples)) for i in range(3))
