@@ -33,13 +33,13 @@ def test_tiles_give_the_pixels_of_one_evaluation(monkeypatch, output, side, samp
     s = BakeSettings(width=37, height=5, samples=samples, output=output, side=side, precision=precision)
     whole = bake_array(m, s)            # 37 x samples points a row: one evaluation per band
     calls = []
-    real = bake.evaluate
+    real = bake.evaluate_roots
 
     def counted(*a, points, **k):
         calls.append(len(points["u"]))
         return real(*a, points=points, **k)
 
-    monkeypatch.setattr(bake, "evaluate", counted)
+    monkeypatch.setattr(bake, "evaluate_roots", counted)
     monkeypatch.setattr(bake, "BAND_POINTS", 10)
     tiled = bake_array(m, s, band_points=1)         # a row a band, in tiles of 10 points
     assert max(calls) == 10 and sum(calls) == 37 * 5 * samples
