@@ -83,6 +83,9 @@ class BakeContext:
     alternatives: Mapping = field(default_factory=dict)  # ... or per fragment id / binding name
     time: float = 0.0
     animations: Mapping[str, Vec3] = field(default_factory=dict)   # label -> value
+    #: layer name -> per channel (lo, hi): the values a scene promises the layer
+    #: takes on any surface (matc.passes.ranges joins them with the bake source's)
+    layer_ranges: Mapping[str, tuple] = field(default_factory=dict)
 
     def replace(self, **changes) -> "BakeContext":
         return dataclasses.replace(self, **changes)
@@ -113,6 +116,8 @@ class BakeContext:
             "alternative": self.alternative,
             "alternatives": {str(k): v for k, v in sorted(self.alternatives.items(), key=lambda kv: str(kv[0]))},
             "time": self.time, "animations": {k: list(v) for k, v in sorted(self.animations.items())},
+            **({"layer_ranges": {k: [list(c) for c in v] for k, v in sorted(self.layer_ranges.items())}}
+               if self.layer_ranges else {}),
         }
 
 

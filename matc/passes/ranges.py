@@ -1,0 +1,322 @@
+"""Value-range analysis: per fragment, per channel, the interval its value
+lies in, given the bake or scene context.
+
+API (stable; the lowering of built-ins, lint and ``--emit ir`` build on it)::
+
+    value_ranges(fragments, context=None) -> dict[int, Range]
+    range_of(fragments, fid, context=None) -> Range
+    Range(channels: (Interval, Interval, Interval))
+    Interval(lo, hi, may_nan)          # matc.semantics.interval, re-exported
+
+``fragments`` is a fragment mapping (``Material.fragments``), possibly a
+partial or invalid graph: a link to a missing fragment, to an output, or
+into a cycle reads :data:`UNBOUNDED` (anything, NaN included); an unset link
+reads black, as everywhere.  Output fragments get no range.  Both functions
+are pure and never raise.
+
+Each fragment's range is its meaning in matc.semantics evaluated in the
+interval namespace (matc.semantics.interval), so it holds every value the
+float64 evaluator and the constant folder compute, NaN only where
+``may_nan``.  Two fragment types are narrowed further by what their meaning
+guarantees but interval arithmetic cannot see: a ramp lies within the
+colours of the points its input's range can reach, and a texture within its
+image channels' range.
+
+``context`` (a matc.runtime.context.BakeContext) supplies the scene:
+
+* the surface: u, v in [0, 1]; position in [-1, 1]^3 (the bake plane's (u,
+  v, 0) and the preview's unit sphere lie inside); normal, eye and view any
+  unit vector, so a range holds on every surface matc draws, front or back;
+* a geometry layer: its bake source's values (u, v, x, y, z, position,
+  normal, numbers) joined with the range the scene declares for it
+  (``context.layer_ranges``); a layer the context lacks is unbounded, unless
+  declared;
+* the context's lights (colour, direction or position) and environment
+  (uniform, sky or image: an image's range is its texels' minimum and
+  maximum); a bitmap bound to an image: its channels' minimum and maximum,
+  unbound: unbounded;
+* an animation: the value the context declares for its label, else
+  unbounded (the time moves);
+* an alternative: the path the context chooses.
+
+``context=None`` is the default bake context (matc.runtime.context) with
+either path of an alternative possible: what holds before a renderer chose.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Mapping, Optional
+
+from matc.ir.fragments import Alternative, Fragment, Output, Ramp, RampType, Texture, links
+from matc.ir.graph import topological_order
+from matc.semantics.interval import (EVERYTHING, INF, Interval, ImageBounds, IntervalMath, Scene, Value,
+                                     convex_hull)
+from matc.semantics.table import value
+from matc.semantics.xp import BLACK
+
+__all__ = ["Interval", "Range", "UNBOUNDED", "value_ranges", "range_of"]
+
+_SURFACE_BOX = Interval(-1.0, 1.0)
+_POINT_SOURCES = {"u": (Interval(0.0, 1.0),) * 3, "v": (Interval(0.0, 1.0),) * 3,
+                  "x": (_SURFACE_BOX,) * 3, "y": (_SURFACE_BOX,) * 3, "z": (_SURFACE_BOX,) * 3,
+                  "position": (_SURFACE_BOX,) * 3, "normal": (_SURFACE_BOX,) * 3}
+
+
+def _number(x: float) -> str:
+    return f"{x + 0.0:g}"            # + 0.0: -0.0 prints as 0
+
+
+def _interval_text(iv: Interval) -> str:
+    if iv.empty:
+        return "nan" if iv.may_nan else "[]"
+    body = _number(iv.lo) if iv.lo == iv.hi else f"[{_number(iv.lo)}, {_number(iv.hi)}]"
+    return body + (" or nan" if iv.may_nan else "")
+
+
+@dataclass(frozen=True)
+class Range:
+    """A fragment's value, per channel (red, green, blue)."""
+    channels: tuple
+
+    @staticmethod
+    def of(*channels: Interval) -> "Range":
+        """``Range.of(iv)`` for every channel alike, or ``Range.of(r, g, b)``."""
+        return Range(tuple(channels) * 3 if len(channels) == 1 else tuple(channels))
+
+    @property
+    def lo(self) -> tuple:
+        return tuple(c.lo for c in self.channels)
+
+    @property
+    def hi(self) -> tuple:
+        return tuple(c.hi for c in self.channels)
+
+    @property
+    def may_nan(self) -> bool:
+        return any(c.may_nan for c in self.channels)
+
+    @property
+    def bounded(self) -> bool:
+        return all(c.bounded for c in self.channels)
+
+    def within(self, lo: float, hi: float) -> bool:
+        """Every channel is a number in [lo, hi]."""
+        return all(c.within(lo, hi) for c in self.channels)
+
+    def hull(self, other: "Range") -> "Range":
+        return Range(tuple(a.hull(b) for a, b in zip(self.channels, other.channels)))
+
+    def __str__(self) -> str:
+        """``[0, 1]`` when the channels agree, else ``([0, 1], 0.5, [0, inf] or nan)``."""
+        texts = [_interval_text(c) for c in self.channels]
+        return texts[0] if len(set(texts)) == 1 else "(" + ", ".join(texts) + ")"
+
+
+UNBOUNDED = Range.of(EVERYTHING)
+_BLACK_RANGE = Range.of(Interval.point(0.0))
+
+
+# --------------------------------------------------------------------------- the scene
+
+def _image_bounds(src) -> Optional[ImageBounds]:
+    """An image's size and channel ranges (``src``: a path or a loaded Image),
+    None when it cannot be read (the bake reports that)."""
+    from matc.diagnostics import MatcError
+    from matc.runtime.evaluate import Image, load_image
+    import numpy as np
+    try:
+        img = src if isinstance(src, Image) else load_image(src)
+    except (MatcError, OSError, ValueError, TypeError):
+        return None
+    chans = []
+    for c in range(img.pixels.shape[2]):
+        plane = img.pixels[..., c].astype(np.float64)
+        nan = bool(np.isnan(plane).any())
+        chans.append(Interval(float(np.nanmin(plane)), float(np.nanmax(plane)), nan) if not np.isnan(plane).all()
+                     else Interval(INF, -INF, True))
+    return ImageBounds(img.width, img.height, tuple(chans))
+
+
+_UNKNOWN_IMAGE = ImageBounds(1, 1, (EVERYTHING, EVERYTHING, EVERYTHING))
+
+
+class _ContextScene(Scene):
+    """The interval namespace's scene, from a bake context (see the module text)."""
+
+    def __init__(self, context):
+        self.ctx = context
+        self._images: dict = {}
+
+    def surface(self, name: str) -> tuple:
+        return (_SURFACE_BOX,) * 3
+
+    def layer(self, name: str, channel: int) -> Interval:
+        src = self.ctx.layers.get(name)
+        if src is None:
+            got = None
+        elif isinstance(src, tuple):
+            got = Interval.point(src[0] if len(src) == 1 else src[channel])
+        else:
+            got = _POINT_SOURCES.get(src, (EVERYTHING,) * 3)[channel]
+        declared = self.ctx.layer_ranges.get(name)
+        if declared is not None:
+            d = Interval(*declared[channel])
+            got = d if got is None else got.hull(d)
+        return EVERYTHING if got is None else got
+
+    def lights(self):
+        from matc.runtime.context import normalize
+        out = []
+        for light in self.ctx.lights:
+            vec = normalize(light.vector, "light direction") if light.kind == "directional" else light.vector
+            out.append((light.kind, vec, light.color))
+        return out
+
+    def environment_kind(self) -> str:
+        return self.ctx.environment.kind
+
+    def environment_color(self, which: str) -> tuple:
+        return getattr(self.ctx.environment, which)
+
+    def _image(self, src) -> ImageBounds:
+        key = src if isinstance(src, str) else id(src)
+        if key not in self._images:
+            self._images[key] = _image_bounds(src) or _UNKNOWN_IMAGE
+        return self._images[key]
+
+    def environment_image(self) -> ImageBounds:
+        return self._image(self.ctx.environment.file or "")
+
+    def bitmap(self, frag) -> tuple:
+        names = (frag.layer_r, frag.layer_g, frag.layer_b)
+        src = self.ctx.bitmaps.get(frag.bitmap)
+        img = self._image(src) if src is not None else _UNKNOWN_IMAGE
+        chans = []
+        for name in names:
+            c = _image_channel(src, name) if src is not None and img is not _UNKNOWN_IMAGE else None
+            chans.append(EVERYTHING if c is None else img.channels[c])
+        return (ImageBounds(img.width, img.height, tuple(chans)),
+                tuple(k if name else None for k, name in enumerate(names)))
+
+    def animation(self, label: str) -> tuple:
+        v = self.ctx.animations.get(label)
+        return tuple(Interval.point(c) for c in v) if v is not None else (EVERYTHING,) * 3
+
+
+def _image_channel(src, layer: str) -> Optional[int]:
+    from matc.runtime.evaluate import Image, load_image
+    return (src if isinstance(src, Image) else load_image(src)).channel(layer)
+
+
+# --------------------------------------------------------------------------- narrowing
+
+def _ramp_bound(frag: Ramp, x: Range) -> Optional[Range]:
+    """Within the colours of the points the input can reach, for ramps whose
+    colours and segment lengths are finite; NaN only from a NaN input."""
+    pts = frag.points
+    pos = [p.pos for p in pts]
+    if not pts or not all(math.isfinite(c) for p in pts for c in p.rgb) \
+            or not all(math.isfinite(b - a) for a, b in zip(pos, pos[1:]) if math.isfinite(a) and math.isfinite(b)):
+        return None
+    v = x.channels[int(frag.channel)]
+    ordered = all(a < b for a, b in zip(pos, pos[1:]))
+    if v.empty:
+        reach = set()
+    elif not ordered:
+        reach = set(range(len(pts)))
+    else:
+        reach = {0} if v.lo <= pos[0] else set()
+        if v.hi >= pos[-1]:
+            reach.add(len(pts) - 1)
+        for i in range(len(pts) - 1):
+            if v.lo < pos[i + 1] and pos[i] <= v.hi:
+                reach.update((i, i + 1))
+    out = []
+    for ch in range(3):
+        iv = Interval.of([pts[i].rgb[ch] for i in sorted(reach)])
+        if frag.type == RampType.LINEAR:
+            iv = convex_hull(iv, iv)
+        elif frag.type == RampType.SMOOTH and not iv.empty:
+            # the smoothed weight may round a few units past [0, 1]
+            err = 16.0 * 2.0 ** -53 * max(abs(iv.lo), abs(iv.hi)) + 2.0 ** -1070
+            iv = Interval(iv.lo - err, iv.hi + err)
+        out.append(Interval(iv.lo, iv.hi, v.may_nan))
+    return Range(tuple(out))
+
+
+def _texture_bound(frag: Texture, scene: _ContextScene, m: Range) -> Optional[Range]:
+    """Within the image channels' ranges (a bilinear mix of texels); NaN only
+    where the mapping is not finite."""
+    img, chans = scene.bitmap(frag)
+    coords = m.channels[:2]
+    nan = any(c.may_nan or not c.bounded for c in coords)
+    out = []
+    for c, iv in zip(chans, img.channels):
+        if c is None:
+            out.append(Interval(0.0, 0.0, nan))
+            continue
+        if iv.may_nan or not iv.bounded:
+            return None
+        iv = convex_hull(iv, iv) if frag.filtered else iv
+        out.append(Interval(iv.lo, iv.hi, nan))
+    return Range(tuple(out))
+
+
+# --------------------------------------------------------------------------- the pass
+
+def _fragment_range(frag: Fragment, fid: int, ns: IntervalMath, got: Mapping[int, Range], context) -> Range:
+    def link_value(ref) -> tuple:
+        return tuple(Value(c) for c in got.get(ref, UNBOUNDED).channels)
+
+    def link_range(ref) -> Range:
+        return _BLACK_RANGE if ref is None else got.get(ref, UNBOUNDED)
+
+    if isinstance(frag, Alternative) and context is None:       # either path
+        paths = [link_range(r) for r in (frag.alt_a, frag.alt_b) if r is not None]
+        out = paths[0] if paths else _BLACK_RANGE
+        return out.hull(paths[1]) if len(paths) > 1 else out
+    try:
+        vals = value(ns, frag, link_value, fid, context)
+    except (TypeError, ValueError, AttributeError, KeyError, IndexError, OverflowError):
+        return UNBOUNDED            # a field of the wrong type (an invalid graph)
+    result = Range(tuple(v.iv if isinstance(v, Value) else Interval.point(v) for v in vals))
+    narrow = None
+    if isinstance(frag, Ramp):
+        narrow = _ramp_bound(frag, link_range(frag.mapping))
+    elif isinstance(frag, Texture):
+        narrow = _texture_bound(frag, ns.scene, link_range(frag.mapping) if frag.mapping is not None
+                                else Range.of(*(Interval.point(c) for c in BLACK)))
+    if narrow is not None:
+        result = Range(tuple(a.intersect(b) for a, b in zip(result.channels, narrow.channels)))
+    return result
+
+
+def value_ranges(fragments: Mapping[int, Fragment], context=None) -> dict[int, Range]:
+    """Every fragment's :class:`Range` (outputs excepted) under ``context``
+    (a BakeContext, or None: see the module text).  Pure; never raises."""
+    from matc.runtime.context import BakeContext
+    ns = IntervalMath(_ContextScene(context if context is not None else BakeContext()))
+    succ = {fid: [r for r in links(f) if r in fragments] if isinstance(f, Fragment) else []
+            for fid, f in fragments.items()}
+    got: dict[int, Range] = {}
+    for fid in topological_order(succ):          # fragments on a cycle are left out
+        frag = fragments[fid]
+        if isinstance(frag, Fragment) and not isinstance(frag, Output):
+            got[fid] = _fragment_range(frag, fid, ns, got, context)
+    return {fid: got.get(fid, UNBOUNDED) for fid, f in fragments.items()
+            if isinstance(f, Fragment) and not isinstance(f, Output)}
+
+
+def range_of(fragments: Mapping[int, Fragment], fid: int, context=None) -> Range:
+    """The :class:`Range` of fragment ``fid`` alone (what it reads is computed,
+    nothing else): for the lowering, which asks about one argument of a
+    partly built graph.  UNBOUNDED for an id that is missing or an output."""
+    from matc.ir.graph import reachable
+    succ = {i: [r for r in links(f) if r in fragments] if isinstance(f, Fragment) else []
+            for i, f in fragments.items()}
+    if fid not in fragments:
+        return UNBOUNDED
+    need = reachable(succ, [fid])
+    sub = {i: f for i, f in fragments.items() if i in need}
+    return value_ranges(sub, context).get(fid, UNBOUNDED)
