@@ -266,8 +266,13 @@ def _texture_bound(frag: Texture, scene: _ContextScene, m: Range) -> Optional[Ra
 # --------------------------------------------------------------------------- the pass
 
 def _fragment_range(frag: Fragment, fid: int, ns: IntervalMath, got: Mapping[int, Range], context) -> Range:
+    values: dict = {}
+
     def link_value(ref) -> tuple:
-        return tuple(Value(c) for c in got.get(ref, UNBOUNDED).channels)
+        # one Value per input, so that a fragment reading one input twice (x * x) says so
+        if ref not in values:
+            values[ref] = tuple(Value(c) for c in got.get(ref, UNBOUNDED).channels)
+        return values[ref]
 
     def link_range(ref) -> Range:
         return _BLACK_RANGE if ref is None else got.get(ref, UNBOUNDED)

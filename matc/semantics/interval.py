@@ -109,13 +109,18 @@ def _has_inf(a: Interval) -> bool:
     return not a.empty and (a.lo == -INF or a.hi == INF)
 
 
-def _corners(op: Callable, a: Interval, b: Interval, nan: bool = False) -> Interval:
-    """``op`` over a box whose extremes lie at its corners; NaN at a corner
-    (inf - inf, inf / inf) is possible, and the other corners bound the rest."""
+def _has_finite(a: Interval) -> bool:
+    return not a.empty and a.lo < INF and a.hi > -INF and not (a.lo == a.hi and math.isinf(a.lo))
+
+
+def _corners(op: Callable, a: Interval, b: Interval, nan: bool = False, also: tuple = ()) -> Interval:
+    """``op`` over a box whose extremes lie at its corners, or are ``also``;
+    NaN at a corner (inf - inf, inf / inf) is possible, and the other corners
+    bound the values around it."""
     if a.empty or b.empty:
         return NAN_ONLY if (a.may_nan or b.may_nan) else Interval(INF, -INF)
     got = [op(x, y) for x in (a.lo, a.hi) for y in (b.lo, b.hi)]
-    nums = [g for g in got if g == g]
+    nums = [g for g in got if g == g] + list(also)
     nan = nan or a.may_nan or b.may_nan or len(nums) < 4
     return Interval(min(nums), max(nums), nan) if nums else NAN_ONLY
 
@@ -131,7 +136,9 @@ def sub(a: Interval, b: Interval) -> Interval:
 def mul(a: Interval, b: Interval) -> Interval:
     # 0 * inf is NaN wherever a zero inside one meets an infinite end of the other
     zero_inf = (a.contains(0.0) and _has_inf(b)) or (b.contains(0.0) and _has_inf(a))
-    return _corners(lambda x, y: x * y, a, b, zero_inf)
+    # around a 0 * inf corner, 0 times the finite values of the other side is 0
+    finite_zero = (a.contains(0.0) and _has_finite(b)) or (b.contains(0.0) and _has_finite(a))
+    return _corners(lambda x, y: x * y, a, b, zero_inf, (0.0,) if zero_inf and finite_zero else ())
 
 
 def square(a: Interval) -> Interval:

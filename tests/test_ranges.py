@@ -1,0 +1,252 @@
+"""Value-range analysis (matc.passes.ranges): the bounds hold, and are tight
+where they are exact.
+
+The property: over random graphs of every fragment type (constants drawn
+from NaN, +-inf, -0.0, denormals and the ends of the range), evaluated by the
+numpy evaluator in float64 at random surface points of the analysis' surface
+model (u, v in [0, 1], position in [-1, 1]^3, unit normal, eye and view),
+every fragment's value lies within its proven range, NaN only where the
+range says it may be NaN.
+
+Set MATC_RANGE_EXAMPLES for a longer run.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from strategies import extreme_floats, materials
+
+from matc.diagnostics import MatcError
+from matc.ir.fragments import (Alternative, Animation, Blender, BlendType, Clamp, Color, Geometry, Light,
+                               LightType, Material, Matrix, Noise, NoiseType, Output, Ramp, RampPoint,
+                               RampType, Texture)
+from matc.passes.ranges import UNBOUNDED, Interval, Range, range_of, value_ranges
+from matc.runtime.context import BakeContext, Environment, LightSource
+from matc.runtime.evaluate import Image, evaluate
+
+EXAMPLES = int(os.environ.get("MATC_RANGE_EXAMPLES", "150"))
+SETTINGS = settings(max_examples=EXAMPLES, deadline=None,
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+INF, NAN = math.inf, math.nan
+
+NAMES = st.sampled_from(("", "map_u", "map_v", "vertex", "normal", "color_r", "color_g", "temp"))
+FLOATS = st.one_of(extreme_floats(), st.floats(-4, 4), st.sampled_from((0.0, 0.5, 1.0, 2.0, -1.0)))
+PIXELS = st.one_of(st.floats(0, 1, width=32), st.sampled_from((0.0, 1.0, -2.0, 3.5)))
+
+
+def _unit(rng, n):
+    v = rng.normal(size=(n, 3))
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def surface_points(seed: int, n: int = 64) -> dict:
+    rng = np.random.default_rng(seed)
+    u = np.concatenate([[0.0, 1.0, 0.0, 1.0], rng.random(n - 4)])
+    v = np.concatenate([[0.0, 0.0, 1.0, 1.0], rng.random(n - 4)])
+    pos = np.concatenate([[[-1, -1, -1], [1, 1, 1], [0, 0, 0], [1, -1, 0]], rng.uniform(-1, 1, (n - 4, 3))])
+    normal = _unit(rng, n)
+    return {"u": u, "v": v, "position": pos, "normal": normal, "eye": _unit(rng, n), "view": normal[:, [1, 2, 0]]}
+
+
+def probe(material: Material, fid: int) -> Material:
+    """``material`` with an output that shows fragment ``fid``."""
+    frags = dict(material.fragments)
+    frags[max(frags) + 1] = Output(label="probe", front=fid)
+    return material.with_fragments(frags)
+
+
+def assert_within(values: np.ndarray, r: Range, what: str):
+    for ch, iv in enumerate(r.channels):
+        col = values[:, ch]
+        nan = np.isnan(col)
+        assert iv.may_nan or not nan.any(), f"{what} channel {ch}: NaN outside {r}"
+        nums = col[~nan]
+        assert ((nums >= iv.lo) & (nums <= iv.hi)).all(), \
+            f"{what} channel {ch}: {nums[(nums < iv.lo) | (nums > iv.hi)][:4]} outside {r}"
+
+
+@st.composite
+def scenes(draw) -> BakeContext:
+    lights = draw(st.lists(st.one_of(
+        st.builds(lambda c: LightSource("directional", (0.6, 0.0, 0.8), (c, c * 0.5, 1.0)), st.floats(0, 4)),
+        st.builds(lambda z, c: LightSource("point", (0.2, 0.3, z), (c, c, c)),
+                  st.floats(-3, 3), st.floats(0, 2))), max_size=2))
+    env = draw(st.sampled_from((Environment(), Environment("sky"), Environment("uniform", color=(2.0, 0.0, 0.5)))))
+    h, w = draw(st.integers(1, 3)), draw(st.integers(1, 3))
+    px = draw(st.lists(PIXELS, min_size=h * w * 3, max_size=h * w * 3))
+    img = Image("<test>", np.array(px, dtype=np.float32).reshape(h, w, 3), ("R", "G", "B"))
+    return BakeContext(layers={"map_u": "u", "map_v": "v", "vertex": "position", "normal": "normal",
+                               "color_r": (0.25,), "color_g": (-3.0, 0.0, 7.0)},
+                       lights=tuple(lights), environment=env, bitmaps={n: img for n in range(8)},
+                       alternative=draw(st.sampled_from("ab")), animations={"": (0.5, -1.0, INF)})
+
+
+@SETTINGS
+@given(materials(max_fragments=10, floats=FLOATS, names=NAMES), scenes(), st.integers(0, 2 ** 32 - 1),
+       st.booleans())
+def test_every_value_lies_within_its_range(material, context, seed, with_context):
+    # texture bitmaps: a few nodes, so that the drawn ones are bound
+    frags = {fid: (dataclasses.replace(f, bitmap=f.bitmap % 8) if isinstance(f, Texture) else f)
+             for fid, f in material.fragments.items()}
+    material = material.with_fragments(frags)
+    ranges = value_ranges(material.fragments, context if with_context else None)
+    if not with_context:        # the default scene, with what the material reads bound
+        context = context.replace(lights=BakeContext().lights, environment=Environment())
+    points = surface_points(seed)
+    for fid, frag in material.fragments.items():
+        if isinstance(frag, Output):
+            continue
+        try:
+            got = evaluate(probe(material, fid), "probe", points=points, context=context, dtype=np.float64)
+        except MatcError:                   # a layer or bitmap layer the scene lacks
+            continue
+        assert_within(got, ranges[fid], f"%{fid} {frag!r}")
+
+
+# --------------------------------------------------------------------------- exact cases
+
+def ranges_of(*frags, context=None) -> list:
+    m = {i + 1: f for i, f in enumerate(frags)}
+    r = value_ranges(m, context)
+    return [r.get(i + 1) for i in range(len(frags))]
+
+
+UV = Geometry(layer_r="map_u", layer_g="map_v")
+
+
+def test_constants_and_the_plane():
+    c, g = ranges_of(Color(red=0.5, green=-0.0, blue=INF), UV)
+    assert c == Range.of(Interval(0.5, 0.5), Interval(0.0, 0.0), Interval(INF, INF))
+    assert g == Range.of(Interval(0.0, 1.0), Interval(0.0, 1.0), Interval(0.0, 0.0))
+    assert str(g) == "([0, 1], [0, 1], 0)"
+
+
+def test_noise_ranges_are_the_documented_ones():
+    got = ranges_of(UV, *[Noise(type=t, mapping=1) for t in NoiseType])
+    assert [str(r) for r in got[1:]] == ["[0, 1]", "[-1, 1]", "[0, 1]", "[-1, 1]"]
+    # a coordinate that may be infinite or NaN makes noise NaN there
+    c, n = ranges_of(Color(red=INF, green=0.0, blue=0.0), Noise(mapping=1))
+    assert n.may_nan
+
+
+def test_clamp_and_blender_arithmetic_is_exact():
+    uv, n, lo, hi, add, sub, mul = ranges_of(
+        UV, Noise(type=NoiseType.PERLIN_MINUS_ONE_TO_ONE, mapping=1),
+        Clamp(min=False, red=-0.5, green=-0.5, blue=-0.5, data=2), Clamp(min=True, red=0.25, green=2, blue=0.25, data=3),
+        Blender(type=BlendType.ADD, data_a=4, data_b=1), Blender(type=BlendType.SUBTRACT, data_a=4, data_b=1),
+        Blender(type=BlendType.MULTIPLY, data_a=4, data_b=4))
+    assert str(hi) == "([-0.5, 0.25], [-0.5, 1], [-0.5, 0.25])"
+    assert str(add) == "([-0.5, 1.25], [-0.5, 2], [-0.5, 0.25])"
+    assert str(sub) == "([-1.5, 0.25], [-1.5, 1], [-0.5, 0.25])"
+    assert str(mul) == "([0, 0.25], [0, 1], [0, 0.25])"        # x * x is never negative
+
+
+def test_division_by_a_range_holding_zero():
+    uv, n, one, q, z, zq = ranges_of(UV, Noise(mapping=1), Color(red=1, green=1, blue=1),
+                                     Blender(type=BlendType.DIVIDE, data_a=3, data_b=2),
+                                     Color(red=0, green=0, blue=0),
+                                     Blender(type=BlendType.DIVIDE, data_a=5, data_b=2))
+    assert q.channels[0] == Interval(-INF, INF, False)       # 1 / [0, 1]: 1/-0 is -inf
+    assert zq.channels[0] == Interval(0.0, 0.0, True)        # 0 / [0, 1]: 0, or 0/0
+    a, b, d = ranges_of(Color(red=2, green=2, blue=2), Color(red=4, green=-1, blue=0.5),
+                        Blender(type=BlendType.DIVIDE, data_a=1, data_b=2))
+    assert str(d) == "(0.5, -2, 4)"
+
+
+def test_ieee_special_values_are_tracked():
+    inf, ninf, s, m, zero = ranges_of(Color(red=INF, green=INF, blue=INF), Color(red=-INF, green=0, blue=1),
+                                      Blender(type=BlendType.ADD, data_a=1, data_b=2),
+                                      Blender(type=BlendType.MULTIPLY, data_a=1, data_b=2),
+                                      Color(red=0, green=0, blue=0))
+    assert str(s) == "(nan, inf, inf)"                       # inf + -inf
+    assert str(m) == "(-inf, nan, inf)"                      # inf * 0
+    uv, n, big, p = ranges_of(UV, Noise(mapping=1), Color(red=INF, green=1, blue=1),
+                              Blender(type=BlendType.MULTIPLY, data_a=2, data_b=3))
+    assert p.channels[0] == Interval(INF, INF, True)         # [0, 1] * inf: inf, or NaN (0 * inf)
+
+
+def test_ramp_is_the_hull_of_the_colours_it_reaches():
+    pts = (RampPoint(0, 0, 0, 0), RampPoint(0.5, 1, 0.25, 0.5), RampPoint(1, 0.5, 1, 0.75))
+    uv, n, lin, sq = ranges_of(UV, Noise(mapping=1), Ramp(type=RampType.LINEAR, mapping=2, points=pts),
+                               Ramp(type=RampType.SQUARE, mapping=2, points=pts))
+    assert str(lin) == "([0, 1], [0, 1], [0, 0.75])"
+    assert lin.channels[0] == Interval(0.0, 1.0) and sq.channels[2] == Interval(0.0, 0.75)
+    # an input in [0.5, 1] reaches only the last two points
+    *_, shifted, r = ranges_of(UV, Noise(mapping=1), Color(red=0.5, green=0.5, blue=0.5),
+                               Blender(type=BlendType.MULTIPLY, data_a=2, data_b=3),
+                               Blender(type=BlendType.ADD, data_a=4, data_b=3),
+                               Ramp(type=RampType.SQUARE, mapping=5, points=pts))
+    assert shifted.channels[0] == Interval(0.5, 1.0)
+    assert r.channels[0] == Interval(0.5, 1.0) and r.channels[1] == Interval(0.25, 1.0)
+
+
+def test_a_fade_of_two_colours_stays_between_them():
+    uv, n, a, b, f = ranges_of(UV, Noise(mapping=1), Color(red=0, green=0.2, blue=1),
+                               Color(red=1, green=0.7, blue=1), Blender(type=BlendType.FADE, data_a=3, data_b=4,
+                                                                         control=2))
+    assert f.channels[0] == Interval(0.0, 1.0) and f.channels[2] == Interval(1.0, 1.0)
+    assert f.channels[1].lo == pytest.approx(0.2) and f.channels[1].hi == pytest.approx(0.7)
+
+
+def test_light_from_the_context():
+    lit, = ranges_of(Light(type=LightType.DIRECT_AND_AMBIENT))
+    assert lit == Range.of(Interval(0.2, 1.0))               # the default scene: 0.8 direct, 0.2 ambient
+    ctx = BakeContext(lights=(LightSource(color=(2.0, 1.0, 0.0)),) * 2, environment=Environment("uniform", color=(0, 0, 0)))
+    lit, = ranges_of(Light(type=LightType.DIRECT), context=ctx)
+    assert str(lit) == "([0, 4], [0, 2], 0)"
+    none, = ranges_of(Light(type=LightType.DIRECT), context=BakeContext(lights=()))
+    assert str(none) == "0"
+
+
+def test_layers_declared_by_the_scene():
+    g = Geometry(layer_r="temp", layer_g="map_u", layer_b="")
+    r, = ranges_of(g)
+    assert r.channels[0] == Interval(-INF, INF, True) and r.channels[1] == Interval(0.0, 1.0)
+    ctx = BakeContext(layer_ranges={"temp": ((0.0, 100.0),) * 3, "map_u": ((-2.0, 0.5),) * 3})
+    r, = ranges_of(g, context=ctx)
+    assert r.channels[0] == Interval(0.0, 100.0) and r.channels[1] == Interval(-2.0, 1.0)
+
+
+def test_animation_is_unbounded_unless_declared():
+    a, = ranges_of(Animation(label="pulse"))
+    assert a == UNBOUNDED
+    a, = ranges_of(Animation(label="pulse"), context=BakeContext(animations={"pulse": (0.5, 1, 2)}))
+    assert str(a) == "(0.5, 1, 2)"
+
+
+def test_alternative_either_path_without_a_context():
+    x, y, alt = ranges_of(Color(red=0, green=0, blue=0), Color(red=1, green=1, blue=1), Alternative(alt_a=1, alt_b=2))
+    assert str(alt) == "[0, 1]"
+    _, _, alt = ranges_of(Color(red=0, green=0, blue=0), Color(red=1, green=1, blue=1), Alternative(alt_a=1, alt_b=2),
+                          context=BakeContext(alternative="b"))
+    assert str(alt) == "1"
+
+
+def test_texture_of_a_bound_image():
+    img = Image("<t>", np.array([[[0.25, 0.0, 2.0], [0.5, 1.0, 3.0]]], dtype=np.float32), ("R", "G", "B"))
+    ctx = BakeContext(bitmaps={4: img})
+    _, t, unbound = ranges_of(UV, Texture(bitmap=4, layer_r="color_r", layer_g="color_g", layer_b="", mapping=1),
+                              Texture(bitmap=5, layer_r="color_r", mapping=1), context=ctx)
+    assert str(t) == "([0.25, 0.5], [0, 1], 0)"
+    assert unbound.channels[0] == Interval(-INF, INF, True)
+
+
+def test_partial_graphs_dangling_links_and_cycles():
+    frags = {1: UV, 2: Noise(mapping=1), 3: Blender(type=BlendType.ADD, data_a=2, data_b=99)}
+    assert range_of(frags, 2) == Range.of(Interval(0.0, 1.0))
+    assert range_of(frags, 3) == UNBOUNDED                   # %99 does not exist (yet)
+    assert range_of(frags, 42) == UNBOUNDED
+    cyc = {1: Blender(type=BlendType.ADD, data_a=2), 2: Clamp(data=1), 3: Color(red=1, green=1, blue=1)}
+    r = value_ranges(cyc)
+    assert r[1] == r[2] == UNBOUNDED and str(r[3]) == "1"
+
+
+def test_matrix_rows():
+    _, m = ranges_of(UV, Matrix(matrix=(2, 1, 0, 0, 0, -1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1), data=1))
+    assert str(m) == "([0, 3], [-1, 0], 0)"
