@@ -70,11 +70,18 @@ def _apply_scene(m: Material, scene, diags: list) -> Material:
     return m
 
 
+def _range_context(scene):
+    """The bake context the value ranges assume (matc.passes.ranges): the
+    scene's, or None (the default) without a scene."""
+    return scene.context() if scene is not None else None
+
+
 def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None,
              warnings_as_errors=False) -> CompileResult:
     from matc.passes import PIPELINE, run_pipeline
     from matc.passes.lint import lint_material
     from matc.ir.printer import format_material
+    from matc.passes.ranges import value_ranges
 
     checks = {p.name for p in PIPELINE if p.kind == "check"}
 
@@ -84,6 +91,7 @@ def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None,
 
     diags: list[Diagnostic] = []
     scene = _scene(scene, diags)
+    context = _range_context(scene)
     dumps: list = []
     out: list[Material] = []
     imports: set = set()
@@ -98,8 +106,11 @@ def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None,
         imports.update(inp.imports)
         for m in _select(inp.materials, materials_wanted, inp.path, diags):
             m = _apply_scene(m, scene, diags)
+
+            def dump(mat):
+                return format_material(mat, value_ranges(mat.fragments, context))
             if emit_ir:
-                dumps.append((m.name, "input", format_material(m)))
+                dumps.append((m.name, "input", dump(m)))
 
             shown = [m]             # the graph last printed
 
@@ -109,11 +120,11 @@ def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None,
                 # stays proportional to what the passes did).
                 if emit_ir and name not in checks:
                     same = mat is shown[0] or mat.fragments is shown[0].fragments
-                    dumps.append((_m.name, name, "(unchanged)\n" if same else format_material(mat)))
+                    dumps.append((_m.name, name, "(unchanged)\n" if same else dump(mat)))
                     shown[0] = mat
 
             m2, pd = run_pipeline(m, optimise=optimise, on_pass=on_pass)
-            diags += pd + lint_material(m)      # warnings, as lint reports them
+            diags += pd + lint_material(m, context)      # warnings, as lint reports them
             out.append(m2)
     diags = dedupe(diags)
     if warnings_as_errors:
@@ -152,6 +163,7 @@ def _lint(jobs, kind, scene=None) -> tuple[list, list]:
 
     common: list[Diagnostic] = []
     scene = _scene(scene, common)
+    context = _range_context(scene)
     out = []
     for j in jobs:
         inp = read_input(j.path, kind, j.data, j.import_path)
@@ -162,7 +174,7 @@ def _lint(jobs, kind, scene=None) -> tuple[list, list]:
             # Warnings come with errors: lint says nothing about what stands in
             # for a failed expression (Material.stand_ins), so what it reports
             # is independent of the errors.
-            diags += pd + lint_material(m)
+            diags += pd + lint_material(m, context)
         out.append(dedupe(diags))
     return common, out
 

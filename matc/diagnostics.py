@@ -86,6 +86,8 @@ CODES: dict[str, Code] = {c.code: c for c in (
     Code("W406", "output-without-sides", _W, "An output with neither front nor back: the material is invisible."),
     Code("W407", "duplicate-output", _W, "Two outputs with the same label; renderers use only the last."),
     Code("W408", "unused-import", _W, "An import whose definitions nothing uses."),
+    Code("W410", "color-may-clip", _W, "A color output whose value range leaves [0, 1], so an 8-bit bake clips it."),
+    Code("W411", "divisor-may-be-zero", _W, "A division whose divisor's value range holds 0."),
     # reading protocol bytes and JSON
     Code("E500", "truncated-input", _E, "The byte stream ends inside a command."),
     Code("E501", "unknown-command", _E, "A command id that is not a material command matc reads."),

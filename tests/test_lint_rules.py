@@ -37,8 +37,8 @@ def test_dead_fragments_are_reported_once_per_dead_root():
 
 
 def test_an_unused_binding_is_w401_only_with_everything_under_it():
-    frags = {1: View(), 2: Color(1.0, 1.0, 1.0), 3: Blender(BlendType.ADD, 1, 2, name="glow", span=span(3)),
-             4: Output("color", 1)}
+    frags = {1: Light(LightType.DIRECT_AND_AMBIENT), 2: Color(1.0, 1.0, 1.0),
+             3: Blender(BlendType.ADD, 1, 2, name="glow", span=span(3)), 4: Output("color", 1)}
     ds = lint(frags, [Binding("glow", 3, span(2)), Binding("v", 1, span(1), uses=1)])
     assert [d.code for d in ds] == ["W401"]
     assert ds[0].message.startswith("binding 'glow' is never used") and ds[0].span == span(2)
@@ -128,7 +128,8 @@ def test_alternative_with_identical_paths():
 # --------------------------------------------------------------------------- W404-W407
 
 def test_division_by_a_constant_zero():
-    frags = {1: View(), 2: Color(1.0, -0.0, 0.0, span=span(2)), 3: Blender(BlendType.DIVIDE, 1, 2, span=span(3)),
+    frags = {1: Light(LightType.DIRECT_AND_AMBIENT), 2: Color(1.0, -0.0, 0.0, span=span(2)),
+             3: Blender(BlendType.DIVIDE, 1, 2, span=span(3)),
              4: Color(0.0, 0.0, 0.0), 5: Blender(BlendType.DIVIDE, 4, 1), 6: Output("color", 3, 5)}
     (d,) = lint(frags)
     assert d.code == "W404" and d.span == span(3) and d.notes[0].span == span(2)
@@ -149,7 +150,8 @@ def test_output_without_sides():
 
 
 def test_two_outputs_with_one_label():
-    frags = {1: View(), 2: Output("color", 1, span=span(2)), 3: Output("audio", 1), 4: Output("color", 1, span=span(4))}
+    frags = {1: Light(LightType.DIRECT_AND_AMBIENT), 2: Output("color", 1, span=span(2)), 3: Output("audio", 1),
+             4: Output("color", 1, span=span(4))}
     (d,) = lint(frags)
     assert d.code == "W407" and d.span == span(4) and d.notes[0].span == span(2)
     assert "renderers use only the last" in d.message

@@ -4,7 +4,8 @@ where they are exact.
 The property: over random graphs of every fragment type (constants drawn
 from NaN, +-inf, -0.0, denormals and the ends of the range), evaluated by the
 numpy evaluator in float64 at random surface points of the analysis' surface
-model (u, v in [0, 1], position in [-1, 1]^3, unit normal, eye and view),
+model (u, v in [0, 1], position in [-1, 1]^3, unit normal and eye, a unit
+view facing the viewer),
 every fragment's value lies within its proven range, NaN only where the
 range says it may be NaN.
 
@@ -51,7 +52,9 @@ def surface_points(seed: int, n: int = 64) -> dict:
     v = np.concatenate([[0.0, 0.0, 1.0, 1.0], rng.random(n - 4)])
     pos = np.concatenate([[[-1, -1, -1], [1, 1, 1], [0, 0, 0], [1, -1, 0]], rng.uniform(-1, 1, (n - 4, 3))])
     normal = _unit(rng, n)
-    return {"u": u, "v": v, "position": pos, "normal": normal, "eye": _unit(rng, n), "view": normal[:, [1, 2, 0]]}
+    view = _unit(rng, n)
+    view[:, 2] = np.abs(view[:, 2])             # a seen surface faces the viewer
+    return {"u": u, "v": v, "position": pos, "normal": normal, "eye": _unit(rng, n), "view": view}
 
 
 def probe(material: Material, fid: int) -> Material:
@@ -250,3 +253,12 @@ def test_partial_graphs_dangling_links_and_cycles():
 def test_matrix_rows():
     _, m = ranges_of(UV, Matrix(matrix=(2, 1, 0, 0, 0, -1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1), data=1))
     assert str(m) == "([0, 3], [-1, 0], 0)"
+
+
+def test_view_faces_the_viewer():
+    from matc.ir.fragments import View
+    v, = ranges_of(View())
+    assert str(v) == "([-1, 1], [-1, 1], [0, 1])"
+    # a bake looking at the plane from behind its normal sees view.z down to n . v
+    v, = ranges_of(View(), context=BakeContext(view=(0.0, 0.6, -0.8)))
+    assert v.channels[2].lo == pytest.approx(-0.8)

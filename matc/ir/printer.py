@@ -8,12 +8,16 @@ One fragment per line::
       %3 = blender add(%1, %2)              # veins @ marble.mat:12:5
       %4 = output "color"(front=%3, back=-)
 
+``matc compile --emit ir`` adds each fragment's value range to its comment
+(``# veins @ marble.mat:12:5  range [0, 1]``, per channel where they differ).
+
 Floats print with ``repr`` (shortest round-trip form, so ``-0.0``, ``nan`` and
 ``inf`` are visible and two dumps differ exactly when the values do).
 """
 from __future__ import annotations
 
 import json
+from typing import Mapping, Optional
 
 from matc.display import display, json_safe
 from matc.ir.fragments import (BOOL, ENUM, IDENTITY16, MATRIX16, NAME, NO_NODE, NODE, RAMP_POINTS, REAL, REF,
@@ -127,8 +131,10 @@ def _comment(frag) -> str:
     return display(" ".join(parts), limit=None)     # names and paths come from the input
 
 
-def format_material(material: Material) -> str:
-    """The whole graph, in the material's fragment order, ending with a newline."""
+def format_material(material: Material, ranges: Optional[Mapping[int, object]] = None) -> str:
+    """The whole graph, in the material's fragment order, ending with a newline;
+    with ``ranges`` (matc.passes.ranges.value_ranges) each fragment's comment
+    ends with its value range, ``range [0, 1]``."""
     head = f"material {material.name}"
     if material.span is not None:
         head += f" @ {material.span}"
@@ -136,6 +142,8 @@ def format_material(material: Material) -> str:
     for fid, frag in material.fragments.items():
         text = f"  %{fid} = {format_fragment(frag)}"
         comment = _comment(frag)
+        if ranges is not None and fid in ranges:
+            comment = f"{comment}  range {ranges[fid]}" if comment else f"range {ranges[fid]}"
         if comment:
             text = f"{text.ljust(_COMMENT_COLUMN)}   # {comment}" if len(text) < _COMMENT_COLUMN \
                 else f"{text}   # {comment}"

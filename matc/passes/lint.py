@@ -1,4 +1,5 @@
-"""Lint: legal graphs that are probably not what their author meant (W400-W407).
+"""Lint: legal graphs that are probably not what their author meant (W400-W407,
+and from the value ranges of matc.passes.ranges W410-W411).
 
 Runs on the unoptimised graph, so that what it points at is what the author
 wrote.  Tolerates graphs the validator rejects (dangling links, cycles): it
@@ -12,6 +13,7 @@ from matc.ir.fragments import (OUTPUT_LABELS, Alternative, Blender, BlendType, C
 from matc.ir.printer import describe
 from matc.ir.graph import live, reachable, successors, topological_order
 from matc.passes.merge import equivalence_classes
+from matc.passes.ranges import value_ranges
 
 #: Layer names Verse data uses by convention (reference-renderer-notes.md): geometry
 #: layers, and the layers of a bitmap node that a texture reads.
@@ -219,20 +221,92 @@ def _outputs(material: Material) -> list[Diagnostic]:
     return out
 
 
-def lint_material(material: Material) -> list[Diagnostic]:
-    """Warnings W400-W407 for ``material``: unused bindings first, then the rest in
-    fragment order per rule. Never raises."""
+# --------------------------------------------------------------------------- ranges
+
+#: How far past [0, 1] a colour may go before an 8-bit bake shows the clip:
+#: half a step of 255, below which the stored byte is the same.
+CLIP_TOLERANCE = 0.5 / 255
+
+
+def _clip_amount(r) -> float:
+    """How far the bounded range ``r`` leaves [0, 1] (0 when it does not)."""
+    return max((max(0.0 - c.lo, c.hi - 1.0, 0.0) for c in r.channels if not c.empty), default=0.0)
+
+
+def _clip_detail(r) -> str:
+    parts = []
+    for name, c in zip(_CHANNELS, r.channels):
+        if c.empty:
+            continue
+        if c.lo < -CLIP_TOLERANCE:
+            parts.append(f"{name} down to {c.lo:.3g}")
+        if c.hi > 1.0 + CLIP_TOLERANCE:
+            parts.append(f"{name} up to {c.hi:.3g}")
+    return ", ".join(parts)
+
+
+def _colour_ranges(material: Material, ranges) -> list[Diagnostic]:
+    """W410 for a colour output side whose proven range leaves [0, 1].  Ranges
+    the analysis cannot bound (an undeclared layer, an unbound bitmap, an
+    animation, a division by a range holding 0) say nothing here."""
+    frags = material.fragments
+    out = []
+    seen: set = set()
+    for ofid, o in material.outputs():
+        if o.label != "color":
+            continue
+        for side in ("front", "back"):
+            root = getattr(o, side)
+            if not is_id(root) or root not in ranges or root in seen or root in material.failed:
+                continue
+            seen.add(root)
+            r = ranges[root]
+            amount = _clip_amount(r)
+            if not r.bounded or amount <= CLIP_TOLERANCE:
+                continue
+            frag = frags[root]
+            out.append(diag("W410", f"the color output's {side} ({describe(root, frag, material.ids_written)}) "
+                                    f"ranges over {r}: an 8-bit bake clips it to [0, 1] by up to {amount:.3g} "
+                                    f"({_clip_detail(r)}); clamp or scale it into [0, 1]",
+                            getattr(frag, "span", None) or o.span, [Note("the output is here", o.span)]))
+    return out
+
+
+def _divisor_ranges(material: Material, fid, f, ranges) -> list[Diagnostic]:
+    """W411 for a division whose divisor's bounded range holds 0 in some
+    channel (a constant divisor is W404's)."""
+    d = material.fragments.get(f.data_b) if is_id(f.data_b) else None
+    if d is None or isinstance(d, Color) or f.data_b in material.failed or f.data_b not in ranges:
+        return []
+    r = ranges[f.data_b]
+    zero = [(name, c) for name, c in zip(_CHANNELS, r.channels) if c.bounded and not c.empty and c.lo <= 0.0 <= c.hi]
+    if not zero:
+        return []
+    which = " and ".join(name for name, _ in zero)
+    return [diag("W411", f"{describe(fid, f, material.ids_written)} divides by "
+                         f"{describe(f.data_b, d, material.ids_written)}, whose {which} "
+                         f"channel{'s' if len(zero) > 1 else ''} can be 0 (it ranges over {r}); the result there "
+                         f"is inf or nan: keep the divisor away from 0, e.g. with max(x, 0.001)",
+                 f.span, [Note("the divisor is here", d.span)])]
+
+
+def lint_material(material: Material, context=None) -> list[Diagnostic]:
+    """Warnings W400-W411 for ``material``: unused bindings first, then the rest in
+    fragment order per rule.  ``context``: the bake context (a scene's) the
+    value ranges assume (matc.passes.ranges; None: the default).  Never raises."""
     frags = material.fragments
     out = _unused_bindings(material)
     # What failed expressions used is not dead: the errors say what is wrong there.
     alive = live(material) | reachable(successors(material), material.failed)
     if material.outputs():      # without outputs, E207 already says everything is dead
         out += _dead(material, alive)
+    ranges = value_ranges(material.fragments, context)
     for fid, f in frags.items():
         if isinstance(f, (Geometry, Texture)):
             out += _layer_typos(fid, f, material)
         elif isinstance(f, Blender) and f.type == BlendType.DIVIDE:
-            out += _division(material, fid, f)
+            out += _division(material, fid, f) + _divisor_ranges(material, fid, f, ranges)
     out += _alternatives(material)
     out += _outputs(material)
+    out += _colour_ranges(material, ranges)
     return out

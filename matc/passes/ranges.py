@@ -25,8 +25,11 @@ image channels' range.
 ``context`` (a matc.runtime.context.BakeContext) supplies the scene:
 
 * the surface: u, v in [0, 1]; position in [-1, 1]^3 (the bake plane's (u,
-  v, 0) and the preview's unit sphere lie inside); normal, eye and view any
-  unit vector, so a range holds on every surface matc draws, front or back;
+  v, 0) and the preview's unit sphere lie inside); normal and eye any unit
+  vector; view (the normal in eye space) any unit vector facing the viewer,
+  z >= 0 (or down to the bake's own normal . view, where the context looks
+  at the plane from behind its normal), so a range holds on every surface
+  matc draws, front or back;
 * a geometry layer: its bake source's values (u, v, x, y, z, position,
   normal, numbers) joined with the range the scene declares for it
   (``context.layer_ranges``); a layer the context lacks is unbounded, unless
@@ -149,6 +152,10 @@ class _ContextScene(Scene):
         self._images: dict = {}
 
     def surface(self, name: str) -> tuple:
+        if name == "view":      # a seen surface faces the viewer: its eye-space normal has z >= 0
+            from matc.runtime.context import bake_directions
+            z = min(0.0, bake_directions(self.ctx, "front")[2][2])
+            return (_SURFACE_BOX, _SURFACE_BOX, Interval(z, 1.0))
         return (_SURFACE_BOX,) * 3
 
     def layer(self, name: str, channel: int) -> Interval:
