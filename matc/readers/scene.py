@@ -49,6 +49,7 @@ class Scene:
     path: Optional[str] = None
     outputs: Optional[Mapping[str, frozenset]] = None     # label -> sides rendered
     layers: Optional[Mapping[str, object]] = None         # name -> bake source (None: exists, no source)
+    layer_ranges: Mapping[str, tuple] = field(default_factory=dict)   # name -> per channel (lo, hi)
     bitmaps: Optional[Mapping[int, Optional[str]]] = None  # node -> image file (None: exists, no file)
     alternative: str = "auto"
     alternatives: Mapping = field(default_factory=dict)
@@ -74,6 +75,8 @@ class Scene:
             ch["layers"] = {k: (v if v is not None else DEFAULT_LAYERS.get(k))
                             for k, v in self.layers.items()
                             if v is not None or k in DEFAULT_LAYERS}
+        if self.layer_ranges:
+            ch["layer_ranges"] = dict(self.layer_ranges)
         if self.bitmaps is not None:
             ch["bitmaps"] = {k: v for k, v in self.bitmaps.items() if v is not None}
         for name in ("lights", "environment", "normal", "view", "up", "time"):
@@ -184,6 +187,7 @@ def _named() -> dict:
                                   "numbers or null"),
         id(props["outputs"]): "a list of labels or an object label -> sides",
         id(props["layers"]): "a list of names or an object name -> source",
+        id(defs["layerDeclaration"]["properties"]["range"]): "[lo, hi] or three [lo, hi] (one per channel)",
         id(props["bitmaps"]): "a list of node ids or an object node id -> image file",
     }
 
@@ -233,6 +237,7 @@ def _scene_fields(d: dict, path: str) -> dict:
                          else {label: frozenset(sides) for label, sides in o.items()})
     if "layers" in d:
         kw["layers"] = _layers(d["layers"])
+        kw["layer_ranges"] = _layer_ranges(d["layers"])
     if "bitmaps" in d:
         b = d["bitmaps"]
         kw["bitmaps"] = ({_node_id(x, ("bitmaps", i)): None for i, x in enumerate(b)} if isinstance(b, list)
@@ -261,13 +266,36 @@ def _layers(la) -> dict:
         return {x: None for x in la}
     layers = {}
     for name, src in la.items():
+        at = ("layers", name)
+        if isinstance(src, dict):       # {"source": ..., "range": ...}
+            src, at = src.get("source"), at + ("source",)
         if src is None or isinstance(src, str):
             layers[name] = src
         elif isinstance(src, list):
-            layers[name] = _vec3(src, ("layers", name))
+            layers[name] = _vec3(src, at)
         else:
-            layers[name] = (_num(src, ("layers", name)),)   # any number: a layer stands for surface values
+            layers[name] = (_num(src, at),)   # any number: a layer stands for surface values
     return layers
+
+
+def _layer_ranges(la) -> dict:
+    """name -> per channel (lo, hi), for the layers that declare a range."""
+    out = {}
+    if isinstance(la, dict):
+        for name, decl in la.items():
+            if isinstance(decl, dict):
+                r = decl["range"]
+                per = r if isinstance(r[0], list) else [r] * 3
+                out[name] = tuple(_interval(iv, ("layers", name, "range") + ((i,) if per is r else ()))
+                                  for i, iv in enumerate(per))
+    return out
+
+
+def _interval(iv, at) -> tuple:
+    lo, hi = _num(iv[0], at + (0,)), _num(iv[1], at + (1,))
+    if not lo <= hi:
+        raise _Bad(f"{_name(at)} must be [lo, hi] with lo <= hi, not [{lo:g}, {hi:g}]", at)
+    return (lo, hi)
 
 
 def _lights(ls: list) -> tuple:
