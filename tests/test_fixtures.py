@@ -21,6 +21,7 @@ from matc.frontend.loader import load_source
 from matc.ir.printer import format_material
 from matc.passes import detect_cycles, fold_constants, merge_identical, prune_dead, run_pipeline, validate
 from matc.passes.fold import fold_constants_counted
+from matc.passes.ranges import value_ranges
 
 FIXTURES = Path(__file__).parent / "fixtures" / "passes"
 UPDATE = bool(os.environ.get("MATC_UPDATE_FIXTURES"))
@@ -128,6 +129,7 @@ def run_stage(head: str, materials) -> str:
     ``validate`` / ``cycles`` the check's diagnostics ('ok' for none);
     ``pipeline`` / ``pipeline -O0`` run_pipeline's diagnostics, then its graph
     if no error stopped it; ``fold-stats`` what fold_constants_counted counted;
+    ``ranges`` the printout with each fragment's value range (matc.passes.ranges);
     any other words name transforms run in turn.  A graph a stage leaves shows
     as its printout, '(unchanged)' where it is the very material given, or
     '(as input)' where it is a new material that prints the same."""
@@ -140,6 +142,8 @@ def run_stage(head: str, materials) -> str:
             shown.append(_pipeline(m, optimise=words[1:] != ["-O0"]))
         elif words == ["fold-stats"]:
             shown.append(_fold_stats(m))
+        elif words == ["ranges"]:
+            shown.append(format_material(m, value_ranges(m.fragments)))
         else:
             out = m
             for w in words:

@@ -51,7 +51,8 @@ import math
 from dataclasses import dataclass
 from typing import Mapping, Optional
 
-from matc.ir.fragments import Alternative, Fragment, Output, Ramp, RampType, Texture, links
+from matc.ir.fragments import (Alternative, Fragment, Output, Ramp, RampType, Texture, fragment_key, link_fields,
+                               links)
 from matc.ir.graph import topological_order
 from matc.semantics.interval import (EVERYTHING, INF, Interval, ImageBounds, IntervalMath, Scene, Value,
                                      convex_hull)
@@ -237,8 +238,10 @@ def _ramp_bound(frag: Ramp, x: Range) -> Optional[Range]:
         if v.hi >= pos[-1]:
             reach.add(len(pts) - 1)
         for i in range(len(pts) - 1):
-            if v.lo < pos[i + 1] and pos[i] <= v.hi:
+            if v.lo < pos[i + 1] and pos[i] < v.hi:
                 reach.update((i, i + 1))
+            elif v.lo <= pos[i] == v.hi:        # only the segment's start: its own colour
+                reach.add(i)
     out = []
     for ch in range(3):
         iv = Interval.of([pts[i].rgb[ch] for i in sorted(reach)])
@@ -288,20 +291,35 @@ def _fragment_range(frag: Fragment, fid: int, ns: IntervalMath, got: Mapping[int
         paths = [link_range(r) for r in (frag.alt_a, frag.alt_b) if r is not None]
         out = paths[0] if paths else _BLACK_RANGE
         return out.hull(paths[1]) if len(paths) > 1 else out
+    if isinstance(frag, Ramp):
+        # Every branch of the ramp's meaning takes a point's colour or mixes two
+        # neighbours' (matc.semantics.ramp), which _ramp_bound bounds: it is
+        # as tight as the intervals of the meaning, and a 46-point ramp's
+        # meaning costs a hundred interval operations.
+        narrow = _ramp_bound(frag, link_range(frag.mapping))
+        if narrow is not None:
+            return narrow
     try:
         vals = value(ns, frag, link_value, fid, context)
     except (TypeError, ValueError, AttributeError, KeyError, IndexError, OverflowError):
         return UNBOUNDED            # a field of the wrong type (an invalid graph)
     result = Range(tuple(v.iv if isinstance(v, Value) else Interval.point(v) for v in vals))
     narrow = None
-    if isinstance(frag, Ramp):
-        narrow = _ramp_bound(frag, link_range(frag.mapping))
-    elif isinstance(frag, Texture):
+    if isinstance(frag, Texture):
         narrow = _texture_bound(frag, ns.scene, link_range(frag.mapping) if frag.mapping is not None
                                 else Range.of(*(Interval.point(c) for c in BLACK)))
     if narrow is not None:
         result = Range(tuple(a.intersect(b) for a, b in zip(result.channels, narrow.channels)))
     return result
+
+
+def _memo_key(frag: Fragment, fid: int, got: Mapping[int, Range]) -> tuple:
+    """What a fragment's range depends on: what it computes, its inputs'
+    ranges, which of its links name one input (x * x), and for an
+    alternative, which it is (a scene chooses per fragment)."""
+    refs = [getattr(frag, name) for name in link_fields(frag)]
+    return (fragment_key(frag), tuple(got.get(r, UNBOUNDED) if r is not None else None for r in refs),
+            tuple(refs.index(r) for r in refs), (fid, frag.name) if isinstance(frag, Alternative) else None)
 
 
 def value_ranges(fragments: Mapping[int, Fragment], context=None) -> dict[int, Range]:
@@ -312,10 +330,14 @@ def value_ranges(fragments: Mapping[int, Fragment], context=None) -> dict[int, R
     succ = {fid: [r for r in links(f) if r in fragments] if isinstance(f, Fragment) else []
             for fid, f in fragments.items()}
     got: dict[int, Range] = {}
+    known: dict = {}        # a fragment's key and its inputs' ranges -> its range
     for fid in topological_order(succ):          # fragments on a cycle are left out
         frag = fragments[fid]
         if isinstance(frag, Fragment) and not isinstance(frag, Output):
-            got[fid] = _fragment_range(frag, fid, ns, got, context)
+            key = _memo_key(frag, fid, got)
+            if key not in known:
+                known[key] = _fragment_range(frag, fid, ns, got, context)
+            got[fid] = known[key]
     return {fid: got.get(fid, UNBOUNDED) for fid, f in fragments.items()
             if isinstance(f, Fragment) and not isinstance(f, Output)}
 
