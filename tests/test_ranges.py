@@ -262,3 +262,19 @@ def test_view_faces_the_viewer():
     # a bake looking at the plane from behind its normal sees view.z down to n . v
     v, = ranges_of(View(), context=BakeContext(view=(0.0, 0.6, -0.8)))
     assert v.channels[2].lo == pytest.approx(-0.8)
+
+
+def test_an_analysis_kept_across_a_growing_graph_agrees_with_a_fresh_one():
+    from matc.passes.ranges import RangeAnalysis
+    analysis = RangeAnalysis()
+    frags = {1: UV, 2: Color(red=0.5, green=0.25, blue=2)}
+    asked = []
+    for i in range(3, 400):         # the lowering: add a fragment, ask about it
+        frags[i] = (Blender(type=BlendType.MULTIPLY, data_a=i - 1, data_b=2) if i % 3
+                    else Clamp(min=True, red=1, green=1, blue=1, data=i - 1))
+        asked.append(analysis.range_of(frags, i))
+    fresh = value_ranges(frags)
+    assert asked == [fresh[i] for i in range(3, 400)]
+    # another fragment under an id already asked about is computed again
+    frags[2] = Color(red=1, green=1, blue=1)
+    assert analysis.range_of(frags, 2) == Range.of(Interval(1.0, 1.0))

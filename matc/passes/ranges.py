@@ -5,6 +5,7 @@ API (stable; the lowering of built-ins, lint and ``--emit ir`` build on it)::
 
     value_ranges(fragments, context=None) -> dict[int, Range]
     range_of(fragments, fid, context=None) -> Range
+    RangeAnalysis(context=None).range_of(fragments, fid) -> Range   # incremental
     Range(channels: (Interval, Interval, Interval))
     Interval(lo, hi, may_nan)          # matc.semantics.interval, re-exported
 
@@ -59,7 +60,7 @@ from matc.semantics.interval import (EVERYTHING, INF, Interval, ImageBounds, Int
 from matc.semantics.table import value
 from matc.semantics.xp import BLACK
 
-__all__ = ["Interval", "Range", "UNBOUNDED", "value_ranges", "range_of"]
+__all__ = ["Interval", "Range", "RangeAnalysis", "UNBOUNDED", "value_ranges", "range_of"]
 
 _SURFACE_BOX = Interval(-1.0, 1.0)
 _POINT_SOURCES = {"u": (Interval(0.0, 1.0),) * 3, "v": (Interval(0.0, 1.0),) * 3,
@@ -322,35 +323,77 @@ def _memo_key(frag: Fragment, fid: int, got: Mapping[int, Range]) -> tuple:
             tuple(refs.index(r) for r in refs), (fid, frag.name) if isinstance(frag, Alternative) else None)
 
 
+class RangeAnalysis:
+    """The ranges of one graph that may grow, under one context: what the
+    lowering keeps while it adds fragments, so that asking about each new
+    argument costs what is new, not the whole graph again.
+
+    ``range_of(fragments, fid)`` computes what ``fid`` reads and has not been
+    computed yet; a fragment is computed again only when the mapping holds
+    another object under its id.  (The lowering only adds fragments; a graph
+    whose fragments change under their ids should get a new analysis.)"""
+
+    def __init__(self, context=None):
+        from matc.runtime.context import BakeContext
+        self.context = context
+        self._ns = IntervalMath(_ContextScene(context if context is not None else BakeContext()))
+        self._got: dict[int, Range] = {}
+        self._of: dict[int, Fragment] = {}      # the fragment each range in _got is of
+        self._known: dict = {}                  # a fragment's memo key -> its range
+
+    def _fresh(self, fragments: Mapping[int, Fragment], fid) -> bool:
+        return fid in self._got and self._of.get(fid) is fragments.get(fid)
+
+    def _compute(self, fragments: Mapping[int, Fragment], order) -> None:
+        for fid in order:
+            frag = fragments[fid]
+            if not isinstance(frag, Fragment) or isinstance(frag, Output):
+                continue
+            key = _memo_key(frag, fid, self._got)
+            if key not in self._known:
+                self._known[key] = _fragment_range(frag, fid, self._ns, self._got, self.context)
+            self._got[fid] = self._known[key]
+            self._of[fid] = frag
+
+    def range_of(self, fragments: Mapping[int, Fragment], fid: int) -> Range:
+        """``fid``'s range; UNBOUNDED for an id that is missing, an output, or
+        on a cycle."""
+        if fid not in fragments:
+            return UNBOUNDED
+        succ: dict = {}
+        stack = [fid]
+        while stack:                # what fid reads that is not known yet
+            i = stack.pop()
+            if i in succ or self._fresh(fragments, i):
+                continue
+            f = fragments[i]
+            self._got.pop(i, None)
+            succ[i] = [r for r in links(f) if r in fragments and not self._fresh(fragments, r)] \
+                if isinstance(f, Fragment) else []
+            stack.extend(succ[i])
+        self._compute(fragments, topological_order(succ))      # fragments on a cycle are left out
+        return self._got.get(fid, UNBOUNDED)
+
+    def ranges(self, fragments: Mapping[int, Fragment]) -> dict[int, Range]:
+        """Every fragment's range (outputs excepted)."""
+        succ = {fid: [r for r in links(f) if r in fragments] if isinstance(f, Fragment) else []
+                for fid, f in fragments.items() if not self._fresh(fragments, fid)}
+        for fid in succ:
+            self._got.pop(fid, None)
+        self._compute(fragments, topological_order(succ))
+        return {fid: self._got.get(fid, UNBOUNDED) for fid, f in fragments.items()
+                if isinstance(f, Fragment) and not isinstance(f, Output)}
+
+
 def value_ranges(fragments: Mapping[int, Fragment], context=None) -> dict[int, Range]:
     """Every fragment's :class:`Range` (outputs excepted) under ``context``
     (a BakeContext, or None: see the module text).  Pure; never raises."""
-    from matc.runtime.context import BakeContext
-    ns = IntervalMath(_ContextScene(context if context is not None else BakeContext()))
-    succ = {fid: [r for r in links(f) if r in fragments] if isinstance(f, Fragment) else []
-            for fid, f in fragments.items()}
-    got: dict[int, Range] = {}
-    known: dict = {}        # a fragment's key and its inputs' ranges -> its range
-    for fid in topological_order(succ):          # fragments on a cycle are left out
-        frag = fragments[fid]
-        if isinstance(frag, Fragment) and not isinstance(frag, Output):
-            key = _memo_key(frag, fid, got)
-            if key not in known:
-                known[key] = _fragment_range(frag, fid, ns, got, context)
-            got[fid] = known[key]
-    return {fid: got.get(fid, UNBOUNDED) for fid, f in fragments.items()
-            if isinstance(f, Fragment) and not isinstance(f, Output)}
+    return RangeAnalysis(context).ranges(fragments)
 
 
 def range_of(fragments: Mapping[int, Fragment], fid: int, context=None) -> Range:
     """The :class:`Range` of fragment ``fid`` alone (what it reads is computed,
-    nothing else): for the lowering, which asks about one argument of a
-    partly built graph.  UNBOUNDED for an id that is missing or an output."""
-    from matc.ir.graph import reachable
-    succ = {i: [r for r in links(f) if r in fragments] if isinstance(f, Fragment) else []
-            for i, f in fragments.items()}
-    if fid not in fragments:
-        return UNBOUNDED
-    need = reachable(succ, [fid])
-    sub = {i: f for i, f in fragments.items() if i in need}
-    return value_ranges(sub, context).get(fid, UNBOUNDED)
+    nothing else).  UNBOUNDED for an id that is missing, an output or on a
+    cycle.  To ask about many fragments of a growing graph, keep one
+    :class:`RangeAnalysis`."""
+    return RangeAnalysis(context).range_of(fragments, fid)
