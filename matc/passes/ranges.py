@@ -269,7 +269,8 @@ def _texture_bound(frag: Texture, scene: _ContextScene, m: Range) -> Optional[Ra
             continue
         if iv.may_nan or not iv.bounded:
             return None
-        iv = convex_hull(iv, iv) if frag.filtered else iv
+        if frag.filtered:           # two rows mixed, then the rows mixed: two roundings
+            iv = convex_hull(convex_hull(iv, iv), convex_hull(iv, iv))
         out.append(Interval(iv.lo, iv.hi, nan))
     return Range(tuple(out))
 

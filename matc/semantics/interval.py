@@ -33,7 +33,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Optional, Sequence
+import operator
+from typing import Callable, NamedTuple, Optional, Sequence
 
 from matc.semantics.xp import ScalarMath
 
@@ -44,12 +45,13 @@ _TINY = 2.0 ** -1070            # more than the underflow error of a few operati
 
 # --------------------------------------------------------------------------- intervals
 
-@dataclass(frozen=True)
-class Interval:
+class Interval(NamedTuple):
     """The values one channel can take: every non-NaN value lies in [lo, hi]
     (the ends may be -inf and +inf), and NaN is possible where ``may_nan``.
     ``lo > hi`` is the empty interval: no number at all (then only NaN, or
-    nothing).  -0.0 and +0.0 are not told apart."""
+    nothing).  -0.0 and +0.0 are not told apart.  (Immutable; a named tuple
+    rather than a dataclass because the analysis makes millions of them, and
+    a frozen dataclass costs ten times as much to make.)"""
     lo: float = -INF
     hi: float = INF
     may_nan: bool = False
@@ -126,11 +128,11 @@ def _corners(op: Callable, a: Interval, b: Interval, nan: bool = False, also: tu
 
 
 def add(a: Interval, b: Interval) -> Interval:
-    return _corners(lambda x, y: x + y, a, b)
+    return _corners(operator.add, a, b)
 
 
 def sub(a: Interval, b: Interval) -> Interval:
-    return _corners(lambda x, y: x - y, a, b)
+    return _corners(operator.sub, a, b)
 
 
 def mul(a: Interval, b: Interval) -> Interval:
@@ -138,7 +140,7 @@ def mul(a: Interval, b: Interval) -> Interval:
     zero_inf = (a.contains(0.0) and _has_inf(b)) or (b.contains(0.0) and _has_inf(a))
     # around a 0 * inf corner, 0 times the finite values of the other side is 0
     finite_zero = (a.contains(0.0) and _has_finite(b)) or (b.contains(0.0) and _has_finite(a))
-    return _corners(lambda x, y: x * y, a, b, zero_inf, (0.0,) if zero_inf and finite_zero else ())
+    return _corners(operator.mul, a, b, zero_inf, (0.0,) if zero_inf and finite_zero else ())
 
 
 def square(a: Interval) -> Interval:
