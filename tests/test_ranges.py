@@ -278,3 +278,35 @@ def test_an_analysis_kept_across_a_growing_graph_agrees_with_a_fresh_one():
     # another fragment under an id already asked about is computed again
     frags[2] = Color(red=1, green=1, blue=1)
     assert analysis.range_of(frags, 2) == Range.of(Interval(1.0, 1.0))
+
+
+def _write_image(path, pixels):
+    import OpenImageIO as oiio
+    h, w, c = pixels.shape
+    out = oiio.ImageOutput.create(str(path))
+    out.open(str(path), oiio.ImageSpec(w, h, c, "float"))
+    out.write_image(pixels.astype(np.float32))
+    out.close()
+
+
+def test_an_image_environment_and_a_bitmap_file(tmp_path):
+    from matc.ir.fragments import Reflection
+    rng = np.random.default_rng(1)
+    px = rng.uniform(0.5, 4.0, (4, 8, 3)).astype(np.float32)
+    env = tmp_path / "env.exr"
+    _write_image(env, px)
+    ctx = BakeContext(environment=Environment("image", file=str(env)), bitmaps={3: str(env)})
+    frags = {1: Reflection(normal_falloff=0.0), 2: Reflection(normal_falloff=0.5),
+             3: Light(type=LightType.AMBIENT), 4: UV,
+             5: Texture(bitmap=3, layer_r="R", layer_g="G", layer_b="B", mapping=4)}
+    r = value_ranges(frags, ctx)
+    lo, hi = px.reshape(-1, 3).min(axis=0), px.reshape(-1, 3).max(axis=0)
+    for fid in (1, 2, 3, 5):
+        for ch in range(3):
+            iv = r[fid].channels[ch]
+            assert not iv.may_nan and iv.lo == pytest.approx(lo[ch]) and iv.hi == pytest.approx(hi[ch])
+    m = Material("m", frags)
+    points = surface_points(7)
+    for fid in (1, 2, 3, 5):
+        assert_within(evaluate(probe(m, fid), "probe", points=points, context=ctx, dtype=np.float64),
+                      r[fid], f"%{fid}")
