@@ -7,7 +7,8 @@ numpy evaluator in float64 at random surface points of the analysis' surface
 model (u, v in [0, 1], position in [-1, 1]^3, unit normal and eye, a unit
 view facing the viewer),
 every fragment's value lies within its proven range, NaN only where the
-range says it may be NaN.
+range says it may be NaN; in float32 too, its infinities and NaN included,
+its finite values within float32's rounding of the bounds.
 
 Set MATC_RANGE_EXAMPLES for a longer run.
 """
@@ -64,14 +65,18 @@ def probe(material: Material, fid: int) -> Material:
     return material.with_fragments(frags)
 
 
-def assert_within(values: np.ndarray, r: Range, what: str):
+def assert_within(values: np.ndarray, r: Range, what: str, rel: float = 0.0):
+    """Every value in ``r``; ``rel``: finite values may pass a finite end by
+    that much of it (float32 rounds where the bounds are float64's)."""
     for ch, iv in enumerate(r.channels):
-        col = values[:, ch]
+        col = values[:, ch].astype(np.float64)
         nan = np.isnan(col)
         assert iv.may_nan or not nan.any(), f"{what} channel {ch}: NaN outside {r}"
         nums = col[~nan]
-        assert ((nums >= iv.lo) & (nums <= iv.hi)).all(), \
-            f"{what} channel {ch}: {nums[(nums < iv.lo) | (nums > iv.hi)][:4]} outside {r}"
+        lo = iv.lo - rel * (abs(iv.lo) + 1e-30) if math.isfinite(iv.lo) else iv.lo
+        hi = iv.hi + rel * (abs(iv.hi) + 1e-30) if math.isfinite(iv.hi) else iv.hi
+        assert ((nums >= lo) & (nums <= hi)).all(), \
+            f"{what} channel {ch}: {nums[(nums < lo) | (nums > hi)][:4]} outside {r}"
 
 
 @st.composite
@@ -105,11 +110,12 @@ def test_every_value_lies_within_its_range(material, context, seed, with_context
     for fid, frag in material.fragments.items():
         if isinstance(frag, Output):
             continue
-        try:
-            got = evaluate(probe(material, fid), "probe", points=points, context=context, dtype=np.float64)
-        except MatcError:                   # a layer or bitmap layer the scene lacks
-            continue
-        assert_within(got, ranges[fid], f"%{fid} {frag!r}")
+        for dtype, rel in ((np.float64, 0.0), (np.float32, 1e-4)):
+            try:
+                got = evaluate(probe(material, fid), "probe", points=points, context=context, dtype=dtype)
+            except MatcError:                   # a layer or bitmap layer the scene lacks
+                break
+            assert_within(got, ranges[fid], f"%{fid} {frag!r} in {np.dtype(dtype)}", rel)
 
 
 # --------------------------------------------------------------------------- exact cases

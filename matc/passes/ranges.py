@@ -18,7 +18,8 @@ are pure and never raise.
 Each fragment's range is its meaning in matc.semantics evaluated in the
 interval namespace (matc.semantics.interval), so it holds every value the
 float64 evaluator and the constant folder compute, NaN only where
-``may_nan``.  Two fragment types are narrowed further by what their meaning
+``may_nan``; for float32 (the bake, the GPU) it holds every infinity and NaN,
+and the finite values to within a few float32 ulps.  Two fragment types are narrowed further by what their meaning
 guarantees but interval arithmetic cannot see: a ramp lies within the
 colours of the points its input's range can reach, and a texture within its
 image channels' range.
@@ -56,7 +57,7 @@ from matc.ir.fragments import (Alternative, Fragment, Output, Ramp, RampType, Te
                                links)
 from matc.ir.graph import topological_order
 from matc.semantics.interval import (EVERYTHING, INF, Interval, ImageBounds, IntervalMath, Scene, Value,
-                                     convex_hull)
+                                     convex_hull, float32_safe)
 from matc.semantics.table import value
 from matc.semantics.xp import BLACK
 
@@ -278,6 +279,11 @@ def _texture_bound(frag: Texture, scene: _ContextScene, m: Range) -> Optional[Ra
 # --------------------------------------------------------------------------- the pass
 
 def _fragment_range(frag: Fragment, fid: int, ns: IntervalMath, got: Mapping[int, Range], context) -> Range:
+    r = _meaning_range(frag, fid, ns, got, context)
+    return Range(tuple(float32_safe(c) for c in r.channels))
+
+
+def _meaning_range(frag: Fragment, fid: int, ns: IntervalMath, got: Mapping[int, Range], context) -> Range:
     values: dict = {}
 
     def link_value(ref) -> tuple:

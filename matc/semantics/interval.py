@@ -17,7 +17,10 @@ rounding is monotone, so ``fl(a + b)`` for ``a`` in [a0, a1] lies in
 corners.  IEEE special values are tracked: ``inf - inf``, ``0 * inf``, ``0 /
 0`` and ``inf / inf`` set ``may_nan``; a divisor whose interval holds 0 gives
 both infinities (the sign of a zero is not tracked).  A float32 evaluation
-rounds differently (to within a few float32 ulps of these bounds).
+(the bake's and the GPU's) overflows and underflows far sooner: every value's
+ends are widened for that (:func:`float32_safe`), so its infinities and NaN
+are within the bounds too; elsewhere it rounds to within a few float32 ulps
+of them.
 
 Interval arithmetic forgets that two operands are one value, so three
 identities are tracked by object identity, each sound for every point: ``x *
@@ -100,6 +103,32 @@ class Interval(NamedTuple):
             return "nan" if self.may_nan else "[]"
         body = f"{self.lo:g}" if self.lo == self.hi else f"[{self.lo:g}, {self.hi:g}]"
         return body + (" or nan" if self.may_nan else "")
+
+
+#: Magnitudes past which float32 may overflow to an infinity, and below which
+#: it may underflow to 0 (its largest finite value is 3.4e38, its smallest
+#: normal 1.2e-38; rounding differences stay far inside these margins).
+FLOAT32_BIG = 1e38
+FLOAT32_TINY = 1e-36
+
+
+def float32_safe(a: Interval) -> Interval:
+    """``a`` widened so that float32's overflow and underflow stay inside it:
+    an end past FLOAT32_BIG becomes an infinity, a non-zero end below
+    FLOAT32_TINY becomes 0.  So the inf and NaN that only a float32 evaluation
+    reaches (1e30 * 1e30 - 1e60) are flagged too."""
+    lo, hi = a.lo, a.hi
+    if lo > hi:
+        return a
+    if hi > FLOAT32_BIG:
+        hi = INF
+    if lo < -FLOAT32_BIG:
+        lo = -INF
+    if 0.0 < lo < FLOAT32_TINY:
+        lo = 0.0
+    if -FLOAT32_TINY < hi < 0.0:
+        hi = 0.0
+    return a if (lo, hi) == (a.lo, a.hi) else Interval(lo, hi, a.may_nan)
 
 
 EVERYTHING = Interval(-INF, INF, True)
@@ -254,7 +283,7 @@ class Value:
     __slots__ = ("iv", "floor_of", "complement_of", "weights")
 
     def __init__(self, iv: Interval, floor_of=None, complement_of=None, weights=()):
-        self.iv = iv
+        self.iv = float32_safe(iv)
         self.floor_of = floor_of            # this is floor(floor_of)
         self.complement_of = complement_of  # this is 1 - complement_of
         self.weights = weights              # ((t, factor interval, is 1 - t), ...): this is factor * weight
