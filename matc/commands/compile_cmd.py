@@ -26,7 +26,7 @@ def _targets():
 @click.option("-O", "--opt-level", "opt", type=click.IntRange(0, 1), default=1, show_default=True,
               help="0: only check the graph; 1: also prune, fold constants and merge (-O0 / -O1).")
 @click.option("--emit", "emit_what", type=click.Choice(["target", "ir"]), default="target",
-              show_default=True, help="ir: print the graph after each pass instead of the target.")
+              show_default=True, help="ir: print the graph after each pass, with each fragment's value range, instead of the target.")
 @click.option("--node-id", type=click.IntRange(0, 0xFFFFFFFE), default=0, show_default=True,
               help="Node id of the first material node in the byte stream; each further material "
                    "takes the next id.")
@@ -53,7 +53,8 @@ def _targets():
               help="How to read the inputs; auto goes by file extension and content.")
 @click.option("--scene", type=click.Path(dir_okay=False),
               help="A scene file (JSON, see matc-bake(1)): keep only the outputs, sides and alternative "
-                   "paths that scene renders, and check its layers and bitmaps.")
+                   "paths that scene renders, check its layers and bitmaps, and take value ranges from its "
+                   "lights, environment and declared layer ranges.")
 @click.option("-W", "--warnings", "warnings", type=click.Choice(["show", "error"]), default="show",
               show_default=True,
               help="error: treat lint's warnings as errors (exit 1, nothing written), as gcc's -Werror.")

@@ -71,7 +71,8 @@ def _statistics(diags) -> str:
               help="How to read the inputs; auto goes by file extension and content.")
 @click.option("--scene", type=click.Path(dir_okay=False),
               help="A scene file (JSON, see matc-bake(1)): keep only the outputs, sides and alternative "
-                   "paths that scene renders, and check its layers and bitmaps.")
+                   "paths that scene renders, check its layers and bitmaps, and take value ranges from its "
+                   "lights, environment and declared layer ranges.")
 @click.option("--fix", is_flag=True, help="First apply the fixes findings carry (did-you-mean, unused bindings) "
                                         "to the .mat FILEs, in place; then report what is left.")
 @click.option("--diff", "fix_diff", is_flag=True, help="Change nothing; print a unified diff of what --fix would "
