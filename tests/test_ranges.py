@@ -316,3 +316,15 @@ def test_an_image_environment_and_a_bitmap_file(tmp_path):
     for fid in (1, 2, 3, 5):
         assert_within(evaluate(probe(m, fid), "probe", points=points, context=ctx, dtype=np.float64),
                       r[fid], f"%{fid}")
+
+
+def test_unbounded_origins_name_what_to_bound():
+    from matc.passes.ranges import RangeAnalysis
+    frags = {1: UV, 2: Geometry(layer_r="temp", layer_g="temp", layer_b="temp"), 3: Animation(label="t"),
+             4: Blender(type=BlendType.ADD, data_a=2, data_b=1), 5: Blender(type=BlendType.MULTIPLY, data_a=4, data_b=3),
+             6: Noise(mapping=1), 7: Blender(type=BlendType.DIVIDE, data_a=1, data_b=6),
+             8: Blender(type=BlendType.ADD, data_a=5, data_b=7), 9: Clamp(min=True, red=1, green=1, blue=1, data=6)}
+    a = RangeAnalysis()
+    assert a.unbounded_origins(frags, 8) == [2, 3, 7]     # the layer, the animation, the division
+    assert a.unbounded_origins(frags, 9) == []
+    assert a.unbounded_origins(frags, 42) == []

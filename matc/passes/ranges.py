@@ -6,6 +6,7 @@ API (stable; the lowering of built-ins, lint and ``--emit ir`` build on it)::
     value_ranges(fragments, context=None) -> dict[int, Range]
     range_of(fragments, fid, context=None) -> Range
     RangeAnalysis(context=None).range_of(fragments, fid) -> Range   # incremental
+    RangeAnalysis(context=None).unbounded_origins(fragments, fid) -> [fid, ...]
     Range(channels: (Interval, Interval, Interval))
     Interval(lo, hi, may_nan)          # matc.semantics.interval, re-exported
 
@@ -380,6 +381,31 @@ class RangeAnalysis:
             stack.extend(succ[i])
         self._compute(fragments, topological_order(succ))      # fragments on a cycle are left out
         return self._got.get(fid, UNBOUNDED)
+
+    def unbounded_origins(self, fragments: Mapping[int, Fragment], fid: int) -> list[int]:
+        """Where ``fid``'s range stops being bounded: the fragments it reads
+        (itself included) whose range has an infinite end or NaN while every
+        input's range has neither (an undeclared layer, an animation, an
+        unbound bitmap, a division by a range holding 0), in the mapping's
+        order; empty when ``fid``'s range is bounded and NaN-free."""
+        def clean(r: Range) -> bool:
+            return r.bounded and not r.may_nan
+
+        if fid not in fragments or clean(self.range_of(fragments, fid)):
+            return []
+        seen, stack, out = {fid}, [fid], set()
+        while stack:
+            i = stack.pop()
+            f = fragments[i]
+            inputs = [r for r in links(f) if r in fragments] if isinstance(f, Fragment) else []
+            dirty = [r for r in inputs if not clean(self.range_of(fragments, r))]
+            if not dirty:
+                out.add(i)
+            for r in dirty:
+                if r not in seen:
+                    seen.add(r)
+                    stack.append(r)
+        return [i for i in fragments if i in out]
 
     def ranges(self, fragments: Mapping[int, Fragment]) -> dict[int, Range]:
         """Every fragment's range (outputs excepted)."""
