@@ -328,3 +328,8 @@ def test_unbounded_origins_name_what_to_bound():
     assert a.unbounded_origins(frags, 8) == [2, 3, 7]     # the layer, the animation, the division
     assert a.unbounded_origins(frags, 9) == []
     assert a.unbounded_origins(frags, 42) == []
+
+
+def test_a_context_the_evaluator_refuses_gives_unbounded_not_an_exception():
+    r, = ranges_of(Light(type=LightType.DIRECT), context=BakeContext(lights=(LightSource(vector=(0, 0, 0)),)))
+    assert r == UNBOUNDED

@@ -54,6 +54,7 @@ import math
 from dataclasses import dataclass
 from typing import Mapping, Optional
 
+from matc.diagnostics import MatcError
 from matc.ir.fragments import (Alternative, Fragment, Output, Ramp, RampType, Texture, fragment_key, link_fields,
                                links)
 from matc.ir.graph import topological_order
@@ -68,17 +69,6 @@ _SURFACE_BOX = Interval(-1.0, 1.0)
 _POINT_SOURCES = {"u": (Interval(0.0, 1.0),) * 3, "v": (Interval(0.0, 1.0),) * 3,
                   "x": (_SURFACE_BOX,) * 3, "y": (_SURFACE_BOX,) * 3, "z": (_SURFACE_BOX,) * 3,
                   "position": (_SURFACE_BOX,) * 3, "normal": (_SURFACE_BOX,) * 3}
-
-
-def _number(x: float) -> str:
-    return f"{x + 0.0:g}"            # + 0.0: -0.0 prints as 0
-
-
-def _interval_text(iv: Interval) -> str:
-    if iv.empty:
-        return "nan" if iv.may_nan else "[]"
-    body = _number(iv.lo) if iv.lo == iv.hi else f"[{_number(iv.lo)}, {_number(iv.hi)}]"
-    return body + (" or nan" if iv.may_nan else "")
 
 
 @dataclass(frozen=True)
@@ -116,7 +106,7 @@ class Range:
 
     def __str__(self) -> str:
         """``[0, 1]`` when the channels agree, else ``([0, 1], 0.5, [0, inf] or nan)``."""
-        texts = [_interval_text(c) for c in self.channels]
+        texts = [str(c) for c in self.channels]
         return texts[0] if len(set(texts)) == 1 else "(" + ", ".join(texts) + ")"
 
 
@@ -129,7 +119,6 @@ _BLACK_RANGE = Range.of(Interval.point(0.0))
 def _image_bounds(src) -> Optional[ImageBounds]:
     """An image's size and channel ranges (``src``: a path or a loaded Image),
     None when it cannot be read (the bake reports that)."""
-    from matc.diagnostics import MatcError
     from matc.runtime.evaluate import Image, load_image
     import numpy as np
     try:
@@ -312,6 +301,8 @@ def _meaning_range(frag: Fragment, fid: int, ns: IntervalMath, got: Mapping[int,
         vals = value(ns, frag, link_value, fid, context)
     except (TypeError, ValueError, AttributeError, KeyError, IndexError, OverflowError):
         return UNBOUNDED            # a field of the wrong type (an invalid graph)
+    except MatcError:
+        return UNBOUNDED            # a context the evaluator refuses too (a light of no direction)
     result = Range(tuple(v.iv if isinstance(v, Value) else Interval.point(v) for v in vals))
     narrow = None
     if isinstance(frag, Texture):

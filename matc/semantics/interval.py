@@ -99,10 +99,16 @@ class Interval(NamedTuple):
         return Interval(max(self.lo, other.lo), min(self.hi, other.hi), self.may_nan and other.may_nan)
 
     def __str__(self) -> str:
+        """``[0, 1]``, ``0.5`` for one value, ``[0, inf] or nan``, ``nan``
+        (only NaN); six significant digits, -0 as 0."""
         if self.empty:
             return "nan" if self.may_nan else "[]"
-        body = f"{self.lo:g}" if self.lo == self.hi else f"[{self.lo:g}, {self.hi:g}]"
+        body = _number(self.lo) if self.lo == self.hi else f"[{_number(self.lo)}, {_number(self.hi)}]"
         return body + (" or nan" if self.may_nan else "")
+
+
+def _number(x: float) -> str:
+    return f"{x + 0.0:g}"            # + 0.0: -0.0 prints as 0
 
 
 #: Magnitudes past which float32 may overflow to an infinity, and below which
