@@ -158,7 +158,7 @@ async def test_only_the_newest_version_is_published(client, workdir):
     seen = []
     await open_doc(client, path, "material f {\n    output color(front: a)\n}\n")
     waiting = client.wait_for_notification(T.TEXT_DOCUMENT_PUBLISH_DIAGNOSTICS)
-    for v, name in ((2, "b"), (3, "c"), (4, "view()")):    # typed faster than the debounce
+    for v, name in ((2, "b"), (3, "c"), (4, "light()")):    # typed faster than the debounce
         edit(client, doc, v, (1, 24), (1, 24 + (1 if v == 2 else len("b"))), name)
     while True:
         got = await waiting
@@ -340,7 +340,7 @@ async def test_positions_count_utf16_code_units(client, workdir):
 async def test_findings_in_an_import_show_on_the_import(client, workdir):
     (workdir / "broken_lib.mat").write_text("fn half(x) = x / \n")
     path = workdir / "uses_broken.mat"
-    text = 'import "broken_lib.mat"\nmaterial u {\n    output color(front: view())\n}\n'
+    text = 'import "broken_lib.mat"\nmaterial u {\n    output color(front: light())\n}\n'
     got = await open_doc(client, path, text)
     assert got and all(d.range.start == T.Position(0, 7) for d in got)
     (e100,) = [d for d in got if d.code == "E100"]

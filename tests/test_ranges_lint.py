@@ -116,3 +116,10 @@ def test_bad_layer_declarations_are_e702(decl, words):
         parse_scene({"version": 1, "layers": {"temp": decl}})
     (d,) = e.value.diagnostics
     assert d.code == "E702" and words in d.message
+
+
+def test_no_range_warning_about_what_a_failed_expression_stands_in_for(tmp_path):
+    src = write(tmp_path, "bad.mat", "material bad {\n    output color(front: light() * 2 + nope)\n}\n"
+                                     "material good {\n    output color(front: light() * 2)\n}\n")
+    diags = api.lint(src, isolated=True, cache=False).diagnostics
+    assert sorted((d.code, d.span.line) for d in diags) == [("E104", 2), ("W410", 5)]

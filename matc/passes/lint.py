@@ -245,7 +245,20 @@ def _clip_detail(r) -> str:
     return ", ".join(parts)
 
 
-def _colour_ranges(material: Material, ranges) -> list[Diagnostic]:
+def _reads_failed(material: Material) -> set:
+    """The fragments whose value depends on a failed expression's stand-in:
+    their ranges say more about the stand-in than about what was written."""
+    if not material.failed:
+        return set()
+    succ = successors(material)
+    out: set = set()
+    for fid in topological_order(succ, break_cycles=True):
+        if fid in material.failed or any(r in out for r in succ[fid]):
+            out.add(fid)
+    return out
+
+
+def _colour_ranges(material: Material, ranges, failed: set) -> list[Diagnostic]:
     """W410 for a colour output side whose proven range leaves [0, 1].  Ranges
     the analysis cannot bound (an undeclared layer, an unbound bitmap, an
     animation, a division by a range holding 0) say nothing here."""
@@ -257,7 +270,7 @@ def _colour_ranges(material: Material, ranges) -> list[Diagnostic]:
             continue
         for side in ("front", "back"):
             root = getattr(o, side)
-            if not is_id(root) or root not in ranges or root in seen or root in material.failed:
+            if not is_id(root) or root not in ranges or root in seen or root in failed:
                 continue
             seen.add(root)
             r = ranges[root]
@@ -272,11 +285,11 @@ def _colour_ranges(material: Material, ranges) -> list[Diagnostic]:
     return out
 
 
-def _divisor_ranges(material: Material, fid, f, ranges) -> list[Diagnostic]:
+def _divisor_ranges(material: Material, fid, f, ranges, failed: set) -> list[Diagnostic]:
     """W411 for a division whose divisor's bounded range holds 0 in some
     channel (a constant divisor is W404's)."""
     d = material.fragments.get(f.data_b) if is_id(f.data_b) else None
-    if d is None or isinstance(d, Color) or f.data_b in material.failed or f.data_b not in ranges:
+    if d is None or isinstance(d, Color) or f.data_b in failed or f.data_b not in ranges:
         return []
     r = ranges[f.data_b]
     zero = [(name, c) for name, c in zip(_CHANNELS, r.channels) if c.bounded and not c.empty and c.lo <= 0.0 <= c.hi]
@@ -301,12 +314,13 @@ def lint_material(material: Material, context=None) -> list[Diagnostic]:
     if material.outputs():      # without outputs, E207 already says everything is dead
         out += _dead(material, alive)
     ranges = value_ranges(material.fragments, context)
+    failed = _reads_failed(material)
     for fid, f in frags.items():
         if isinstance(f, (Geometry, Texture)):
             out += _layer_typos(fid, f, material)
         elif isinstance(f, Blender) and f.type == BlendType.DIVIDE:
-            out += _division(material, fid, f) + _divisor_ranges(material, fid, f, ranges)
+            out += _division(material, fid, f) + _divisor_ranges(material, fid, f, ranges, failed)
     out += _alternatives(material)
     out += _outputs(material)
-    out += _colour_ranges(material, ranges)
+    out += _colour_ranges(material, ranges, failed)
     return out
