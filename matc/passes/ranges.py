@@ -19,11 +19,17 @@ are pure and never raise.
 Each fragment's range is its meaning in matc.semantics evaluated in the
 interval namespace (matc.semantics.interval), so it holds every value the
 float64 evaluator and the constant folder compute, NaN only where
-``may_nan``; for float32 (the bake, the GPU) it holds every infinity and NaN,
-and the finite values to within a few float32 ulps.  Two fragment types are narrowed further by what their meaning
-guarantees but interval arithmetic cannot see: a ramp lies within the
-colours of the points its input's range can reach, and a texture within its
-image channels' range.
+``may_nan``; for float32 (the bake, the GPU) it holds every infinity and
+NaN, and the finite values to within a few float32 ulps.  Two fragment types
+are narrowed further by what their meaning guarantees but interval
+arithmetic cannot see: a ramp lies within the colours of the points its
+input's range can reach, and a texture within its image channels' range.
+
+For the lowering of a built-in over its argument's range: ``r =
+analysis.range_of(fragments, arg)``; per channel ``r.channels[i].lo`` and
+``.hi`` (floats, possibly infinite) and ``.may_nan``; ``r.bounded and not
+r.may_nan`` is what a ramp can cover; when it is not,
+``unbounded_origins`` names what to clamp or declare in the scene.
 
 ``context`` (a matc.runtime.context.BakeContext) supplies the scene:
 
