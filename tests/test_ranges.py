@@ -333,3 +333,13 @@ def test_unbounded_origins_name_what_to_bound():
 def test_a_context_the_evaluator_refuses_gives_unbounded_not_an_exception():
     r, = ranges_of(Light(type=LightType.DIRECT), context=BakeContext(lights=(LightSource(vector=(0, 0, 0)),)))
     assert r == UNBOUNDED
+
+
+def test_the_cosine_of_unit_vectors_stays_in_minus_one_one():
+    from matc.ir.fragments import Volume
+    from matc.runtime.context import normalize
+    ctx = BakeContext(lights=(LightSource("directional", normalize((-0.5, 0.6, 0.65)), (0.8, 0.8, 0.8)),))
+    lit, vol = ranges_of(Light(type=LightType.DIRECT_AND_AMBIENT), Volume(col_r=0.5), context=ctx)
+    # a box of normals would give 0.8 * 1.75 + 0.2: the normal and the light are unit vectors
+    assert lit.channels[0].lo == 0.2 and lit.channels[0].hi == pytest.approx(1.0, abs=1e-5)
+    assert vol.channels[0].hi == pytest.approx(0.8, abs=1e-5)

@@ -22,11 +22,13 @@ ends are widened for that (:func:`float32_safe`), so its infinities and NaN
 are within the bounds too; elsewhere it rounds to within a few float32 ulps
 of them.
 
-Interval arithmetic forgets that two operands are one value, so three
+Interval arithmetic forgets that two operands are one value, so four
 identities are tracked by object identity, each sound for every point: ``x *
-x`` is never negative; ``x - floor(x)`` is in [0, 1]; and ``A * (1 - t) + B
-* t`` with ``t`` in [0, 1] (a fade, a ramp segment, a bilinear look-up) lies
-in the hull of A and B, widened by its rounding error (:func:`convex_hull`).
+x`` is never negative; ``x - floor(x)`` is in [0, 1]; ``A * (1 - t) + B *
+t`` with ``t`` in [0, 1] (a fade, a ramp segment, a bilinear look-up) lies
+in the hull of A and B, widened by its rounding error (:func:`convex_hull`);
+and the dot product of two unit vectors (the surface's normal, eye and view,
+a directional light's direction) lies in [-1, 1] (:data:`UNIT_DOT`).
 
 Scene primitives (the surface, layers, lights, environment, bitmaps, noise,
 animation) come from a :class:`Scene` that the caller supplies
@@ -138,6 +140,9 @@ def float32_safe(a: Interval) -> Interval:
 
 
 EVERYTHING = Interval(-INF, INF, True)
+#: Where the dot product of two unit vectors lies once rounded: unit vectors
+#: in float32 and three products and two sums stay far inside the margin.
+UNIT_DOT = Interval(-1.0 - 1e-6, 1.0 + 1e-6)
 NAN_ONLY = Interval(INF, -INF, True)
 UNIT = Interval(0.0, 1.0)
 
@@ -286,10 +291,12 @@ class Value:
     """A namespace value: an interval, plus what it was computed from where
     that keeps an identity (see the module text).  ``+``, ``-``, ``*``, unary
     ``-`` and the comparisons are the contract's operators."""
-    __slots__ = ("iv", "floor_of", "complement_of", "weights")
+    __slots__ = ("iv", "floor_of", "complement_of", "weights", "unit", "dot")
 
-    def __init__(self, iv: Interval, floor_of=None, complement_of=None, weights=()):
+    def __init__(self, iv: Interval, floor_of=None, complement_of=None, weights=(), unit=None, dot=None):
         self.iv = float32_safe(iv)
+        self.unit = unit                    # (vector, i): this is component i of a unit vector
+        self.dot = dot                      # (vectors, indices): a partial dot product of two
         self.floor_of = floor_of            # this is floor(floor_of)
         self.complement_of = complement_of  # this is 1 - complement_of
         self.weights = weights              # ((t, factor interval, is 1 - t), ...): this is factor * weight
@@ -298,7 +305,14 @@ class Value:
         other = wrap(other)
         got = add(self.iv, other.iv)
         mixed = _mix(self, other)
-        return Value(got if mixed is None else got.intersect(mixed))
+        if mixed is not None:
+            got = got.intersect(mixed)
+        dot = None
+        if self.dot and other.dot and self.dot[0] == other.dot[0] and not self.dot[1] & other.dot[1]:
+            dot = (self.dot[0], self.dot[1] | other.dot[1])
+            if len(dot[1]) == 3:            # the dot product of two unit vectors
+                got = got.intersect(UNIT_DOT)
+        return Value(got, dot=dot)
 
     __radd__ = __add__
 
@@ -324,12 +338,16 @@ class Value:
             if w.complement_of is not None:
                 weights.append((w.complement_of, f.iv, True))
             weights.append((w, f.iv, False))
-        return Value(mul(self.iv, other.iv), weights=tuple(weights))
+        dot = None
+        if self.unit and other.unit and self.unit[1] == other.unit[1]:
+            dot = (frozenset((self.unit[0], other.unit[0])), frozenset((self.unit[1],)))
+        return Value(mul(self.iv, other.iv), weights=tuple(weights), dot=dot)
 
     __rmul__ = __mul__
 
     def __neg__(self):
-        return Value(neg(self.iv))
+        unit = (("-", self.unit[0]), self.unit[1]) if self.unit else None
+        return Value(neg(self.iv), unit=unit)
 
     def _cmp(self, other, op) -> Truth:
         holds, fails = _COMPARISONS[op]
@@ -537,7 +555,8 @@ class IntervalMath:
 
     # -- the scene ----------------------------------------------------------
     def surface(self, name: str) -> tuple:
-        return tuple(Value(c) for c in self.scene.surface(name))
+        unit = name in ("normal", "eye", "view")
+        return tuple(Value(c, unit=((name,), i) if unit else None) for i, c in enumerate(self.scene.surface(name)))
 
     def layer(self, name: str, channel: int) -> Value:
         return Value(self.scene.layer(name, channel))
@@ -546,10 +565,11 @@ class IntervalMath:
         from matc.semantics.lighting import point_light
         zero = self.const(0.0)
         total = (zero, zero, zero)
-        for kind, vector, colour in self.scene.lights():
+        for k, (kind, vector, colour) in enumerate(self.scene.lights()):
             col = tuple(self.const(c) for c in colour)
             if kind == "directional":
-                L, att = tuple(self.const(c) for c in vector), self.const(1.0)
+                L = tuple(Value(Interval.point(c), unit=(("light", k), i)) for i, c in enumerate(vector))
+                att = self.const(1.0)
             else:
                 L, att = point_light(self, tuple(self.const(c) for c in vector), self.surface("position"))
             term = lit(col, L, att)
