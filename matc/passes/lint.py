@@ -265,7 +265,7 @@ def _colour_ranges(material: Material, ranges, failed: set) -> list[Diagnostic]:
     frags = material.fragments
     out = []
     seen: set = set()
-    for ofid, o in material.outputs():
+    for _, o in material.outputs():
         if o.label != "color":
             continue
         for side in ("front", "back"):
