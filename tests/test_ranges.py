@@ -343,3 +343,11 @@ def test_the_cosine_of_unit_vectors_stays_in_minus_one_one():
     # a box of normals would give 0.8 * 1.75 + 0.2: the normal and the light are unit vectors
     assert lit.channels[0].lo == 0.2 and lit.channels[0].hi == pytest.approx(1.0, abs=1e-5)
     assert vol.channels[0].hi == pytest.approx(0.8, abs=1e-5)
+
+
+def test_a_sky_is_seen_between_its_ground_and_zenith():
+    from matc.ir.fragments import Reflection, Transparency
+    ctx = BakeContext(environment=Environment("sky", zenith=(0.6, 0.7, 0.9), ground=(0.2, 0.18, 0.15)))
+    refl, trans = ranges_of(Reflection(), Transparency(refraction_index=1.5), context=ctx)
+    for r in (refl, trans):
+        assert r.channels[2].lo == pytest.approx(0.15, abs=1e-5) and r.channels[2].hi == pytest.approx(0.9, abs=1e-5)

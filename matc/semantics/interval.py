@@ -577,7 +577,20 @@ class IntervalMath:
         return total
 
     def by_environment(self, uniform, sky, image):
-        return {"uniform": uniform, "sky": sky, "image": image}[self.scene.environment_kind()]()
+        kind = self.scene.environment_kind()
+        got = {"uniform": uniform, "sky": sky, "image": image}[kind]()
+        if kind != "sky":
+            return got
+        # The semantics look along unit directions only, so a sky's weight is
+        # in [0, 1] (to within the rounding of a float32 unit vector): its
+        # value lies between ground and zenith, which intervals over the
+        # components of a reflected direction cannot see.
+        out = []
+        for v, g, z in zip(got, self.scene.environment_color("ground"), self.scene.environment_color("zenith")):
+            lo, hi = min(g, z), max(g, z)
+            m = 2e-6 * max(abs(g), abs(z)) + _TINY
+            out.append(Value(wrap(v).iv.intersect(Interval(lo - m, hi + m))))
+        return tuple(out)
 
     def env_color(self):
         return tuple(self.const(c) for c in self.scene.environment_color("color"))
