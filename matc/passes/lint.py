@@ -295,7 +295,8 @@ def _divisor_ranges(material: Material, fid, f, ranges, failed: set) -> list[Dia
     zero = [(name, c) for name, c in zip(_CHANNELS, r.channels) if c.bounded and not c.empty and c.lo <= 0.0 <= c.hi]
     if not zero:
         return []
-    which = " and ".join(name for name, _ in zero)
+    names = [name for name, _ in zero]
+    which = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
     return [diag("W411", f"{describe(fid, f, material.ids_written)} divides by "
                          f"{describe(f.data_b, d, material.ids_written)}, whose {which} "
                          f"channel{'s' if len(zero) > 1 else ''} can be 0 (it ranges over {r}); the result there "
