@@ -9,6 +9,8 @@ Parameter kinds:
   bool   ``true`` or ``false``
   enum:K one of the words of ENUM_WORDS[K]
   list16 a list of 16 constant numbers
+  sig    an expression that may be constant: a constant makes a cheaper
+         fragment (min/max's limit: one clamp), else it is a fragment link
 """
 from __future__ import annotations
 
@@ -98,10 +100,41 @@ BUILTINS: dict[str, Builtin] = {b.name: b for b in (
     Builtin("fade", (Param("data_a", "frag", aliases=("a",)), Param("data_b", "frag", aliases=("b",)),
                      Param("control", "frag")),
             "A*control + B*(1-control), the blender fade as the protocol defines it"),
-    Builtin("min", (Param("data", "frag"), Param("limit", "const")), "per-channel min with a constant (clamp)"),
-    Builtin("max", (Param("data", "frag"), Param("limit", "const")), "per-channel max with a constant (clamp)"),
+    Builtin("min", (Param("data", "frag"), Param("limit", "sig")),
+            "per-channel min: with a constant, one clamp; of two signals a - max(a - b, 0), "
+            "a clamp and two blenders (exact)"),
+    Builtin("max", (Param("data", "frag"), Param("limit", "sig")),
+            "per-channel max: with a constant, one clamp; of two signals b + max(a - b, 0), "
+            "a clamp and two blenders (exact)"),
     Builtin("clamp", (Param("data", "frag"), Param("low", "const"), Param("high", "const")),
             "max(min(data, high), low): two clamp fragments"),
+    Builtin("abs", (Param("x", "frag"),), "per-channel |x| = x - 2 min(x, 0): a clamp, a matrix and a blender (exact)"),
+    Builtin("saturate", (Param("x", "frag"),), "clamp(x, 0, 1): two clamps (exact)"),
+    Builtin("remap", (Param("x", "frag"), Param("from_low", "const"), Param("from_high", "const"),
+                      Param("to_low", "const"), Param("to_high", "const")),
+            "x taken linearly from [from_low, from_high] to [to_low, to_high], not clamped: "
+            "a matrix, a colour and a blender (exact)"),
+    Builtin("step", (Param("edge", "const"), Param("x", "frag")),
+            "0 where x < edge, else 1, per channel: a two-point ramp per channel (exact)"),
+    Builtin("smoothstep", (Param("edge0", "const"), Param("edge1", "const"), Param("x", "frag")),
+            "GLSL's smoothstep, per channel: a two-point smooth ramp per channel (exact)"),
+    Builtin("floor", (Param("x", "frag"),),
+            "the largest integer <= x: linear ramps over x's proven range (exact; two points a step)"),
+    Builtin("fract", (Param("x", "frag"),),
+            "x - floor(x): linear ramps over x's proven range (exact; two points a step)"),
+    Builtin("mod", (Param("x", "frag"), Param("y", "const")),
+            "x - y floor(x / y), y constant, as GLSL's mod: linear ramps over x's proven range "
+            "(exact; two points a step)"),
+    Builtin("sin", (Param("x", "frag"),),
+            "sine (radians): linear ramps over x's proven range, error <= --approx-error, reported by lint"),
+    Builtin("cos", (Param("x", "frag"),),
+            "cosine (radians): linear ramps over x's proven range, error <= --approx-error, reported by lint"),
+    Builtin("pow", (Param("x", "frag"), Param("exponent", "num")),
+            "x to a constant power: exponents 0 to 4 in whole numbers multiply (exact); others are "
+            "linear ramps over x's proven range, error <= --approx-error, reported by lint"),
+    Builtin("sqrt", (Param("x", "frag"),),
+            "square root, pow(x, 0.5): linear ramps over x's proven range, error <= --approx-error, "
+            "reported by lint"),
     Builtin("matrix", (Param("data", "frag"), Param("matrix", "list16")),
             "16 numbers, row-major, output = matrix x colour (matrix fragment)"),
     Builtin("ramp", (Param("mapping", "frag"), Param("channel", "enum:ramp_channel", "red"),

@@ -42,6 +42,8 @@ from matc.frontend import ast as A
 from matc.frontend.ast import ERROR_NAME
 from matc.frontend.builtins import (BLEND_SYMBOLS, BUILTINS, CONSTANT_NAMES, ENUM_WORDS, OUTPUT_PARAMS,
                        REQUIRED, Param)
+from matc.frontend import approximate
+from matc.frontend.approximate import RAMP_LOWERED, Pending
 
 class _Fail(Exception):
     """An error already reported; unwinds to the enclosing binding or output."""
@@ -97,8 +99,11 @@ class ModuleScope:
 
 
 class MaterialLowering:
-    def __init__(self, decl: A.MaterialDecl, scope: ModuleScope, diags: list):
+    def __init__(self, decl: A.MaterialDecl, scope: ModuleScope, diags: list,
+                 approx_error: float = approximate.DEFAULT_APPROX_ERROR):
         self.decl = decl
+        self.approx_error = approx_error
+        self.pending: list[Pending] = []         # calls lowered to placeholder ramps (matc.frontend.approximate)
         self.scope = scope
         self.diags = diags
         self.main = Builder(on_full=self.too_many)
@@ -144,12 +149,32 @@ class MaterialLowering:
         if self.too_big:
             return None
         frags = self.resolve()
+        if self.pending:
+            frags = self.approximate(frags)
         # A binding the parser made of a placeholder alone is no binding of the author's.
         bindings = tuple(ir.Binding(n, self.root_of(n), b.name_span, self.uses[n])
                          for n, b in self.bindings.items()
                          if self.root_of(n) is not None and not _is_placeholder(b.expr))
         return ir.Material(self.decl.name, frags, self.decl.span, bindings, ids_written=False,
                            failed=self.failed(frags))
+
+    def approximate(self, frags: dict) -> dict:
+        """The placeholders of calls that lower to ramps, resolved now that
+        the graph is whole and ranges can be known.  One whose argument
+        failed or lies on a cycle (both reported) is left a constant."""
+        from matc.ir.graph import CycleError
+        from matc.passes.ranges import fragment_ranges
+        skip = set()
+        for p in self.pending:
+            try:
+                needs = dependencies_first([p.fid], lambda i: [r for r in ir.links(frags[i]) if r in frags])
+            except CycleError:
+                needs = None
+            if needs is None or self.stand_ins.intersection(needs):
+                skip.add(p.fid)
+        frags, diags = approximate.resolve(frags, self.pending, self.approx_error, fragment_ranges, skip)
+        self.diags.extend(diags)
+        return frags
 
     def root_of(self, name: str) -> Optional[int]:
         r = self._follow(self.placeholder[name])
@@ -456,6 +481,10 @@ class MaterialLowering:
         if e.func == "ramp":
             points, good = yield from self.ramp_points(e, env)
             ok &= good
+        if ok and not self.constants_fit(e.func, v, e):
+            if not recover:
+                raise _Fail()
+            ok = False
         if ok:
             return self.build(e.func, v, points, e.span, bld)
         if bld.scratch or not recover:
@@ -499,7 +528,40 @@ class MaterialLowering:
         if func == "fade":
             return bld.add(ir.Blender(BT.FADE, v["data_a"], v["data_b"], v["control"], span=sp))
         if func in ("min", "max"):
-            return bld.add(ir.Clamp(func == "min", *v["limit"], v["data"], span=sp))
+            how, limit = v["limit"]
+            if how == "const":
+                return bld.add(ir.Clamp(func == "min", *limit, v["data"], span=sp))
+            # min(a, b) = a - max(a - b, 0); max(a, b) = b + max(a - b, 0)
+            a = v["data"]
+            d = bld.add(ir.Blender(BT.SUBTRACT, a, limit, None, span=sp))
+            m = bld.add(ir.Clamp(False, 0.0, 0.0, 0.0, d, span=sp))
+            if func == "min":
+                return bld.add(ir.Blender(BT.SUBTRACT, a, m, None, span=sp))
+            return bld.add(ir.Blender(BT.ADD, limit, m, None, span=sp))
+        if func == "abs":       # x - 2 min(x, 0)
+            m = bld.add(ir.Clamp(True, 0.0, 0.0, 0.0, v["x"], span=sp))
+            twice = bld.add(ir.Matrix(_diagonal((2.0, 2.0, 2.0)), m, span=sp))
+            return bld.add(ir.Blender(BT.SUBTRACT, v["x"], twice, None, span=sp))
+        if func == "saturate":
+            lo = bld.add(ir.Clamp(True, 1.0, 1.0, 1.0, v["x"], span=sp))
+            return bld.add(ir.Clamp(False, 0.0, 0.0, 0.0, lo, span=sp))
+        if func == "remap":
+            scale, offset = _remap_affine(v["from_low"], v["from_high"], v["to_low"], v["to_high"])
+            scaled = bld.add(ir.Matrix(_diagonal(scale), v["x"], span=sp))
+            shift = bld.add(ir.Color(*offset, span=sp))
+            return bld.add(ir.Blender(BT.ADD, scaled, shift, None, span=sp))
+        if func == "pow" and v["exponent"] in (1.0, 2.0, 3.0, 4.0):
+            x = v["x"]
+            if v["exponent"] == 1.0:
+                return x
+            sq = bld.add(ir.Blender(BT.MULTIPLY, x, x, None, span=sp))
+            if v["exponent"] == 3.0:
+                return bld.add(ir.Blender(BT.MULTIPLY, sq, x, None, span=sp))
+            if v["exponent"] == 4.0:
+                return bld.add(ir.Blender(BT.MULTIPLY, sq, sq, None, span=sp))
+            return sq
+        if func in RAMP_LOWERED:
+            return self.ramp_lowered(func, v, sp, bld)
         if func == "clamp":
             lo = bld.add(ir.Clamp(True, *v["high"], v["data"], span=sp))
             return bld.add(ir.Clamp(False, *v["low"], lo, span=sp))
@@ -513,6 +575,38 @@ class MaterialLowering:
         if func == "alternative":
             return bld.add(ir.Alternative(v["a"], v["b"], span=sp))
         raise AssertionError(func)
+
+    def ramp_lowered(self, func: str, v: dict, sp: Span, bld: Builder) -> int:
+        """A call that lowers to ramps: in a constant, its exact value; in the
+        graph, a placeholder ramp that matc.frontend.approximate resolves."""
+        x = v["x"]
+        consts = _call_constants(func, v)
+        if bld.scratch:
+            value = _constant_of(bld.fragments, x)
+            if value is not None:
+                return bld.add(ir.Color(*approximate.exact_value(func, consts, value), span=sp))
+        i = bld.add(ir.Ramp(ir.RampType.LINEAR, ir.RampChannel.RED, x, (), span=sp))
+        if not bld.scratch:
+            self.pending.append(Pending(i, func, consts, sp))
+        return i
+
+    def constants_fit(self, func: str, v: dict, e: A.Call) -> bool:
+        """Whether a call's constants are ones it can lower (E107 where not)."""
+        def bad(message):
+            self.error("E107", message, e.span)
+            return False
+        if func == "remap" and any(a == b for a, b in zip(v["from_low"], v["from_high"])):
+            return bad("remap()'s from_low and from_high must differ in every channel")
+        if func == "mod" and any(y == 0.0 or not math.isfinite(y) for y in v["y"]):
+            return bad("mod()'s y must be a finite constant other than 0 in every channel")
+        if func == "smoothstep" and any(a == b for a, b in zip(v["edge0"], v["edge1"])):
+            return bad("smoothstep()'s edge0 and edge1 must differ in every channel")
+        for name in ("edge", "edge0", "edge1", "exponent"):
+            vals = v.get(name)
+            vals = (vals,) if isinstance(vals, float) else vals
+            if vals is not None and not all(math.isfinite(c) for c in vals):
+                return bad(f"{func}()'s {name} must be finite")
+        return True
 
     def ramp_points(self, e: A.Call, env):
         """(the points that lowered, whether all did); the first error raises
@@ -629,6 +723,19 @@ class MaterialLowering:
         what = f"'{p.name}' of {call.func}()"
         if k == "frag":
             return (yield (e, env, bld))
+        if k == "sig":
+            if bld.scratch:
+                return ("const", (yield from self.constant(e, env, what)))
+            # A constant if it is one: tried quietly, and lowered as a signal where not.
+            mark, uses = len(self.diags), dict(self.uses)
+            try:
+                return ("const", (yield from self.constant(e, env, what)))
+            except _Fail:
+                if self.too_big:
+                    raise
+                del self.diags[mark:]
+                self.uses = uses
+            return ("frag", (yield (e, env, bld)))
         if k == "const":
             return (yield from self.constant(e, env, what))
         if k == "num":
@@ -724,7 +831,44 @@ def _neutral(p: Param):
     if p.default is not REQUIRED and p.default is not None:
         return p.default
     return {"num": 0.0, "const": (0.0, 0.0, 0.0), "str": "", "bool": True, "node": 0,
-            "list16": ir.IDENTITY16}.get(p.kind)
+            "list16": ir.IDENTITY16, "sig": ("const", (0.0, 0.0, 0.0))}.get(p.kind)
+
+
+def _diagonal(d: tuple) -> tuple:
+    return (d[0], 0.0, 0.0, 0.0, 0.0, d[1], 0.0, 0.0, 0.0, 0.0, d[2], 0.0, 0.0, 0.0, 0.0, 1.0)
+
+
+def _remap_affine(a: tuple, b: tuple, c: tuple, d: tuple) -> tuple:
+    """(scale, offset) per channel of x -> c + (x - a) (d - c) / (b - a); a
+    channel whose a == b (reported) scales by 0."""
+    scale = tuple((dd - cc) / (bb - aa) if bb != aa else 0.0 for aa, bb, cc, dd in zip(a, b, c, d))
+    return scale, tuple(cc - aa * s for aa, cc, s in zip(a, c, scale))
+
+
+def _call_constants(func: str, v: dict) -> tuple:
+    """Per channel, the constants a ramp-lowered call's curve takes."""
+    if func in ("pow",):
+        return ((v["exponent"],),) * 3
+    if func == "mod":
+        return tuple((y,) for y in v["y"])
+    if func == "step":
+        return tuple((e,) for e in v["edge"])
+    if func == "smoothstep":
+        return tuple(zip(v["edge0"], v["edge1"]))
+    return ((),) * 3
+
+
+def _constant_of(frags: dict, root: int):
+    """The value of ``root`` in a scratch graph where all it reads is constant, else None."""
+    values: dict = {}
+    order = dependencies_first([root] if root in frags else [],
+                               lambda i: [r for r in ir.links(frags[i]) if r in frags])
+    for i in order:
+        val = constant_value(frags[i], values)
+        if val is None:
+            return None
+        values[i] = val
+    return values.get(root)
 
 
 def _renamed(f: ir.Fragment, name: str) -> ir.Fragment:

@@ -1,0 +1,278 @@
+"""The built-ins that lower to ramps: placeholders made while lowering,
+resolved into ramp fragments once the graph exists and its ranges are known.
+
+Lowering makes, for each such call, a linear ramp without points that reads
+the argument (a *placeholder*) and a Pending that says what it stands for.
+``resolve`` then visits the placeholders dependencies first (``sin(sin(x))``
+needs the inner one's range), asks the value-range analysis for the
+argument's range per channel, fits a piecewise-linear function (matc.frontend.fit)
+and replaces the placeholder by the ramps, summed by add blenders.
+
+A ramp reads one channel and writes a colour.  Where the argument is grey
+(its three channels provably equal: noise, a geometry fragment reading one
+layer thrice, arithmetic of such) and the call's constants are too, one
+chain of ramps with grey points does; otherwise each channel has its own
+chain, whose points are zero in the other two channels, and the three are
+summed (adding zeros is exact), so colour arguments work per channel as in GLSL.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Mapping, Optional
+
+import numpy as np
+
+from matc.diagnostics import Note, diag
+from matc.frontend import fit
+from matc.ir import fragments as ir
+from matc.ir.fragments import BlendType, RampChannel, RampType, Span, fragment_key
+
+#: The default target error of an approximation (an 8-bit channel's step is 1/255).
+DEFAULT_APPROX_ERROR = 1.0 / 1024
+#: Ramps one call may lower to, per channel: past this the range is too wide
+#: for the target (fract over [0, 10000] would need 445 ramps).
+MAX_RAMPS_PER_CALL = 16
+
+#: Built-ins whose lowering is an approximation (their error is reported);
+#: the others that lower to ramps are exact up to rounding.
+APPROXIMATED = frozenset({"sin", "cos", "pow", "sqrt"})
+#: Built-ins that lower to ramps without needing their argument's range.
+RANGE_FREE = frozenset({"step", "smoothstep"})
+RAMP_LOWERED = APPROXIMATED | {"floor", "fract", "mod"} | RANGE_FREE
+
+
+@dataclass(frozen=True)
+class Pending:
+    """A call lowered to a placeholder: ``fid`` is the placeholder ramp."""
+    fid: int
+    func: str
+    consts: tuple            # per channel, the call's constants (an exponent, a divisor, edges)
+    span: Optional[Span]
+
+
+Ranges = Mapping[int, tuple]     # fragment id -> ((lo, hi), (lo, hi), (lo, hi))
+
+
+def exact_value(func: str, consts: tuple, x: tuple) -> tuple:
+    """The call's value at a constant argument (float64, per channel)."""
+    with np.errstate(all="ignore"):
+        return tuple(float(_curve(func, consts[c]).f(np.float64(x[c]))) for c in range(3))
+
+
+def _curve(func: str, k: tuple) -> fit.Curve:
+    if func == "sin":
+        return fit.sin_curve()
+    if func == "cos":
+        return fit.cos_curve()
+    if func == "pow":
+        return fit.pow_curve(k[0])
+    if func == "sqrt":
+        return fit.pow_curve(0.5)
+    if func == "floor":
+        return fit.floor_curve()
+    if func == "fract":
+        return fit.fract_curve()
+    if func == "mod":
+        return fit.mod_curve(k[0])
+    if func == "step":
+        return fit.step_curve(k[0])
+    if func == "smoothstep":
+        e0, e1 = k
+        t = lambda x: np.clip((x - e0) / (e1 - e0), 0.0, 1.0)     # noqa: E731
+        return fit.Curve(lambda x: t(x) * t(x) * (3.0 - 2.0 * t(x)), fit._one)
+    raise AssertionError(func)
+
+
+# --------------------------------------------------------------------------- grey
+
+
+def grey_fragments(frags: Mapping[int, ir.Fragment], order) -> set:
+    """The fragments (of ``order``, dependencies first) whose three channels
+    are provably equal wherever they are evaluated."""
+    grey: set = set()
+
+    def g(ref) -> bool:
+        return ref is None or ref in grey
+
+    def same(a, b, c) -> bool:
+        return fragment_key(ir.Color(a, a, a)) == fragment_key(ir.Color(a, b, c))
+
+    for i in order:
+        f = frags[i]
+        if isinstance(f, ir.Color):
+            ok = same(*f.rgb)
+        elif isinstance(f, ir.Noise):
+            ok = True
+        elif isinstance(f, (ir.Geometry, ir.Texture)):
+            ok = f.layer_r == f.layer_g == f.layer_b
+        elif isinstance(f, ir.Blender):
+            ok = g(f.data_a) and g(f.data_b) and (f.type != BlendType.FADE or g(f.control))
+        elif isinstance(f, ir.Clamp):
+            ok = same(*f.limit) and g(f.data)
+        elif isinstance(f, ir.Matrix):
+            rows = [f.matrix[4 * r:4 * r + 3] for r in range(3)]
+            ok = rows[0] == rows[1] == rows[2] or (g(f.data) and len({sum(r) for r in rows}) == 1)
+        elif isinstance(f, ir.Ramp):
+            ok = bool(f.points) and all(same(*p.rgb) for p in f.points)
+        elif isinstance(f, ir.Alternative):
+            ok = g(f.alt_a) and g(f.alt_b)
+        else:
+            ok = False
+        if ok:
+            grey.add(i)
+    return grey
+
+
+# --------------------------------------------------------------------------- resolving
+
+
+@dataclass(frozen=True)
+class Lowered:
+    """How one channel of a call lowered: its chain of ramps and error."""
+    chain: tuple             # tuples of (position, value), one per ramp
+    error: float             # the bound on |f - chain| over the range (0: exact up to rounding)
+    low: float
+    high: float
+
+
+def fit_channel(func: str, k: tuple, lo: float, hi: float, target: float) -> Lowered:
+    """The ramps for one channel over [lo, hi] with error within ``target``;
+    raises ValueError (with the reason) where it cannot be done."""
+    curve = _curve(func, k)
+    if func == "step":
+        e = k[0]
+        return Lowered(((( fit._prev(e), 0.0), (e, 1.0)),), 0.0, lo, hi)
+    if func == "smoothstep":
+        e0, e1 = k
+        pts = ((e0, 0.0), (e1, 1.0)) if e0 < e1 else ((e1, 1.0), (e0, 0.0))
+        return Lowered((pts,), 0.0, lo, hi)
+    jumps = curve.jump_count(lo, hi)
+    if 2 * jumps + 2 > MAX_RAMPS_PER_CALL * (ir.RAMP_MAX_POINTS - 1):
+        raise ValueError(f"its argument's range [{_num(lo)}, {_num(hi)}] crosses {jumps} steps, more than "
+                         f"{MAX_RAMPS_PER_CALL} ramps can hold")
+    with np.errstate(all="ignore"):
+        ends = curve.f(np.array([lo, (lo + hi) / 2, hi]))
+    if not np.all(np.isfinite(ends)):
+        raise ValueError(f"it is not finite over its argument's range [{_num(lo)}, {_num(hi)}]")
+    tolerance = target * fit.AIM
+    for _ in range(4):
+        points = fit.fit(curve, lo, hi, tolerance)
+        if fit.ramps_needed(len(points)) > MAX_RAMPS_PER_CALL:
+            raise ValueError(f"over its argument's range [{_num(lo)}, {_num(hi)}] it needs more than "
+                             f"{MAX_RAMPS_PER_CALL} ramps of {ir.RAMP_MAX_POINTS} points for an error of "
+                             f"{_num(target)}")
+        chain = fit.chain_points(points)
+        error = fit.chain_error(curve, chain) + _rounding(points)
+        if func not in APPROXIMATED or error <= target:
+            return Lowered(chain, error if func in APPROXIMATED else 0.0, lo, hi)
+        tolerance /= 2.0
+    raise ValueError(f"its error over [{_num(lo)}, {_num(hi)}] stays above {_num(target)}")
+
+
+def _rounding(points) -> float:
+    """What rounding in the ramps and adds can add between the samples."""
+    return 8.0 * np.finfo(float).eps * max((abs(y) for _, y in points), default=0.0) * fit.ramps_needed(len(points))
+
+
+def _num(x: float) -> str:
+    return f"{x:.6g}"
+
+
+def resolve(frags: dict, pending: list, target: float, ranges: Callable[[dict], Ranges],
+            skip: set) -> tuple[dict, list]:
+    """Replace every placeholder of ``pending`` (id order) in ``frags`` by its
+    ramps; (the new fragments, the diagnostics: a note per approximation, an
+    error per range that cannot be bounded).  Placeholders in ``skip`` (whose
+    argument failed, or that lie on a cycle) become one-point ramps quietly."""
+    from matc.ir.graph import CycleError, dependencies_first
+
+    frags = dict(frags)
+    diags: list = []
+    by_id = {p.fid: p for p in pending}
+    try:
+        order = dependencies_first(sorted(by_id), lambda i: [r for r in ir.links(frags[i]) if r in frags])
+    except CycleError:
+        order = sorted(by_id)
+    todo = [i for i in order if i in by_id]
+    next_id = max(frags, default=0) + 1
+    for n, fid in enumerate(todo):
+        p = by_id[fid]
+        holder = frags[fid]
+        arg = holder.mapping
+        if fid in skip or arg not in frags:
+            frags[fid] = _replace(holder, points=(ir.RampPoint(0.0, math.nan, math.nan, math.nan),))
+            continue
+        got = ranges(frags) if p.func not in RANGE_FREE else {}
+        per_channel = got.get(arg, ((-math.inf, math.inf),) * 3) if p.func not in RANGE_FREE else ((0.0, 0.0),) * 3
+        sub = dependencies_first([arg], lambda i: [r for r in ir.links(frags[i]) if r in frags])
+        channels = (0,) if arg in grey_fragments(frags, sub) and len(set(p.consts)) == 1 else (0, 1, 2)
+        lowered = {}
+        for c in channels:
+            lo, hi = per_channel[c]
+            if not (math.isfinite(lo) and math.isfinite(hi)):
+                diags.append(_unbounded(p, c, channels, lo, hi))
+                break
+            try:
+                lowered[c] = fit_channel(p.func, p.consts[c], lo, hi, target)
+            except ValueError as e:
+                diags.append(diag("E120", f"{p.func}() cannot be lowered to ramps: {e}; narrow the argument "
+                                          "with clamp(x, lo, hi)", p.span))
+                break
+        if len(lowered) != len(channels):
+            frags[fid] = _replace(holder, points=(ir.RampPoint(0.0, math.nan, math.nan, math.nan),))
+            continue
+        kind = RampType.SMOOTH if p.func == "smoothstep" else RampType.LINEAR
+        ramps = []
+        for c, low in lowered.items():
+            for part in low.chain:
+                pts = tuple(ir.RampPoint(x, *((y, y, y) if len(channels) == 1 else
+                                              tuple(y if k == c else 0.0 for k in range(3))))
+                            for x, y in part)
+                ramps.append(ir.Ramp(kind, RampChannel(c), arg, pts, span=p.span))
+        root = ramps[0]
+        ids = []
+        for r in ramps[1:]:
+            frags[next_id] = r
+            ids.append(next_id)
+            next_id += 1
+        # the placeholder's id holds the last fragment, so what links to it needs no change
+        if ids:
+            frags[next_id] = root
+            acc = next_id
+            next_id += 1
+            for k, i in enumerate(ids):
+                blend = ir.Blender(BlendType.ADD, acc, i, None, span=p.span, name=holder.name if k == len(ids) - 1 else None)
+                if k == len(ids) - 1:
+                    frags[fid] = blend
+                else:
+                    frags[next_id] = blend
+                    acc = next_id
+                    next_id += 1
+        else:
+            frags[fid] = _replace(root, name=holder.name)
+        if p.func in APPROXIMATED:
+            diags.append(_note(p, lowered, len(ramps), target))
+    return frags, diags
+
+
+def _replace(f, **kw):
+    import dataclasses
+    return dataclasses.replace(f, **kw)
+
+
+def _note(p: Pending, lowered: dict, ramps: int, target: float):
+    error = max(low.error for low in lowered.values())
+    spans = "; ".join(f"{'rgb'[c] if len(lowered) > 1 else 'x'} in [{_num(low.low)}, {_num(low.high)}]"
+                      for c, low in lowered.items())
+    points = sum(len(part) for low in lowered.values() for part in low.chain)
+    return diag("N121", f"{p.func}() is approximated by {ramps} ramp{'s' if ramps != 1 else ''} "
+                        f"({points} points) over {spans}: max error {error:.3g} (target {_num(target)})", p.span)
+
+
+def _unbounded(p: Pending, c: int, channels: tuple, lo: float, hi: float):
+    which = "its argument" if len(channels) == 1 else f"the {('red', 'green', 'blue')[c]} channel of its argument"
+    return diag("E120", f"{p.func}() lowers to ramps over the range its argument takes, but {which} has no "
+                        f"bounded range (it may be {_num(lo)} .. {_num(hi)})", p.span,
+                [Note("bound it: wrap the argument in clamp(x, lo, hi), or declare the range of the layer "
+                      "it reads in the scene file", None)])
