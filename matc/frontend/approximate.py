@@ -23,7 +23,7 @@ from typing import Callable, Mapping, Optional
 
 import numpy as np
 
-from matc.diagnostics import Note, diag
+from matc.diagnostics import diag
 from matc.frontend import fit
 from matc.ir import fragments as ir
 from matc.ir.fragments import BlendType, RampChannel, RampType, Span, fragment_key
@@ -51,7 +51,8 @@ class Pending:
     span: Optional[Span]
 
 
-Ranges = Mapping[int, tuple]     # fragment id -> ((lo, hi), (lo, hi), (lo, hi))
+#: (fragments, id) -> the fragment's matc.passes.ranges.Range
+RangeOf = Callable[[Mapping[int, ir.Fragment], int], object]
 
 
 def exact_value(func: str, consts: tuple, x: tuple) -> tuple:
@@ -150,18 +151,23 @@ def fit_channel(func: str, k: tuple, lo: float, hi: float, target: float) -> Low
     jumps = curve.jump_count(lo, hi)
     if 2 * jumps + 2 > MAX_RAMPS_PER_CALL * (ir.RAMP_MAX_POINTS - 1):
         raise ValueError(f"its argument's range [{_num(lo)}, {_num(hi)}] crosses {jumps} steps, more than "
-                         f"{MAX_RAMPS_PER_CALL} ramps can hold")
+                         f"{MAX_RAMPS_PER_CALL} ramps can hold; narrow it with clamp(x, lo, hi)")
+    if func in ("pow", "sqrt") and lo < 0.0 and not float(k[0] if func == "pow" else 0.5).is_integer():
+        raise ValueError(f"its argument can be negative (down to {_num(lo)}), where a power of "
+                         f"{_num(k[0] if func == 'pow' else 0.5)} is not a number; wrap it in max(x, 0)")
     with np.errstate(all="ignore"):
         ends = curve.f(np.array([lo, (lo + hi) / 2, hi]))
     if not np.all(np.isfinite(ends)):
-        raise ValueError(f"it is not finite over its argument's range [{_num(lo)}, {_num(hi)}]")
+        raise ValueError(f"it is not finite over its argument's range [{_num(lo)}, {_num(hi)}]; "
+                         "narrow the argument with clamp(x, lo, hi)")
     tolerance = target * fit.AIM
     for _ in range(4):
         points = fit.fit(curve, lo, hi, tolerance)
         if fit.ramps_needed(len(points)) > MAX_RAMPS_PER_CALL:
             raise ValueError(f"over its argument's range [{_num(lo)}, {_num(hi)}] it needs more than "
                              f"{MAX_RAMPS_PER_CALL} ramps of {ir.RAMP_MAX_POINTS} points for an error of "
-                             f"{_num(target)}")
+                             f"{_num(target)}; narrow it with clamp(x, lo, hi) or allow more error "
+                             "(--approx-error)")
         chain = fit.chain_points(points)
         error = fit.chain_error(curve, chain) + _rounding(points)
         if func not in APPROXIMATED or error <= target:
@@ -179,7 +185,13 @@ def _num(x: float) -> str:
     return f"{x:.6g}"
 
 
-def resolve(frags: dict, pending: list, target: float, ranges: Callable[[dict], Ranges],
+def _channel_spans(rng) -> tuple:
+    """Per channel, the (lo, hi) of a Range's numbers; a channel that can only
+    be NaN has none, and a one-point ramp at 0 does for it (NaN in, NaN out)."""
+    return tuple((0.0, 0.0) if iv.empty else (iv.lo, iv.hi) for iv in rng.channels)
+
+
+def resolve(frags: dict, pending: list, target: float, range_of: RangeOf,
             skip: set) -> tuple[dict, list]:
     """Replace every placeholder of ``pending`` (id order) in ``frags`` by its
     ramps; (the new fragments, the diagnostics: a note per approximation, an
@@ -203,21 +215,21 @@ def resolve(frags: dict, pending: list, target: float, ranges: Callable[[dict], 
         if fid in skip or arg not in frags:
             frags[fid] = _replace(holder, points=(ir.RampPoint(0.0, math.nan, math.nan, math.nan),))
             continue
-        got = ranges(frags) if p.func not in RANGE_FREE else {}
-        per_channel = got.get(arg, ((-math.inf, math.inf),) * 3) if p.func not in RANGE_FREE else ((0.0, 0.0),) * 3
+        per_channel = ((0.0, 0.0),) * 3 if p.func in RANGE_FREE else _channel_spans(range_of(frags, arg))
         sub = dependencies_first([arg], lambda i: [r for r in ir.links(frags[i]) if r in frags])
         channels = (0,) if arg in grey_fragments(frags, sub) and len(set(p.consts)) == 1 else (0, 1, 2)
         lowered = {}
+        unbounded = [c for c in channels if not all(map(math.isfinite, per_channel[c]))]
+        if unbounded:
+            diags.append(_unbounded(p, unbounded, per_channel, len(channels) == 1))
+            frags[fid] = _replace(holder, points=(ir.RampPoint(0.0, math.nan, math.nan, math.nan),))
+            continue
         for c in channels:
             lo, hi = per_channel[c]
-            if not (math.isfinite(lo) and math.isfinite(hi)):
-                diags.append(_unbounded(p, c, channels, lo, hi))
-                break
             try:
                 lowered[c] = fit_channel(p.func, p.consts[c], lo, hi, target)
             except ValueError as e:
-                diags.append(diag("E120", f"{p.func}() cannot be lowered to ramps: {e}; narrow the argument "
-                                          "with clamp(x, lo, hi)", p.span))
+                diags.append(diag("E120", f"{p.func}() cannot be lowered to ramps: {e}", p.span))
                 break
         if len(lowered) != len(channels):
             frags[fid] = _replace(holder, points=(ir.RampPoint(0.0, math.nan, math.nan, math.nan),))
@@ -251,7 +263,7 @@ def resolve(frags: dict, pending: list, target: float, ranges: Callable[[dict], 
                     next_id += 1
         else:
             frags[fid] = _replace(root, name=holder.name)
-        if p.func in APPROXIMATED:
+        if p.func in APPROXIMATED and any(low.low != low.high for low in lowered.values()):
             diags.append(_note(p, lowered, len(ramps), target))
     return frags, diags
 
@@ -267,12 +279,24 @@ def _note(p: Pending, lowered: dict, ramps: int, target: float):
                       for c, low in lowered.items())
     points = sum(len(part) for low in lowered.values() for part in low.chain)
     return diag("N121", f"{p.func}() is approximated by {ramps} ramp{'s' if ramps != 1 else ''} "
-                        f"({points} points) over {spans}: max error {error:.3g} (target {_num(target)})", p.span)
+                        f"({points} points) over {spans}: max error {_up(error)} (target {_num(target)})", p.span)
 
 
-def _unbounded(p: Pending, c: int, channels: tuple, lo: float, hi: float):
-    which = "its argument" if len(channels) == 1 else f"the {('red', 'green', 'blue')[c]} channel of its argument"
+def _up(x: float) -> str:
+    """``x`` to three significant digits, rounded up: a bound stays a bound."""
+    if x <= 0.0 or not math.isfinite(x):
+        return f"{x:.3g}"
+    step = 10.0 ** (math.floor(math.log10(x)) - 2)
+    return f"{math.ceil(x / step - 1e-9) * step:.3g}"
+
+
+def _unbounded(p: Pending, channels: list, spans: tuple, grey: bool):
+    if grey or len(channels) == 3:
+        which, (lo, hi) = "its argument", spans[channels[0]]
+    else:
+        which = " and ".join(("red", "green", "blue")[c] for c in channels) + " of its argument"
+        lo, hi = spans[channels[0]]
     return diag("E120", f"{p.func}() lowers to ramps over the range its argument takes, but {which} has no "
-                        f"bounded range (it may be {_num(lo)} .. {_num(hi)})", p.span,
-                [Note("bound it: wrap the argument in clamp(x, lo, hi), or declare the range of the layer "
-                      "it reads in the scene file", None)])
+                        f"bounded range (the analysis finds [{_num(lo)}, {_num(hi)}]): wrap the argument in "
+                        "clamp(x, lo, hi), or declare the range of the layer or animation it reads in the "
+                        "scene file", p.span)

@@ -143,7 +143,7 @@ def step_curve(edge: float) -> Curve:
 def _samples(a: float, b: float, singular: bool) -> np.ndarray:
     s = np.linspace(a, b, SAMPLES)
     if singular:        # crowd the ends, where the curvature is unbounded
-        t = 2.0 ** -np.arange(1, 60, dtype=float)
+        t = 2.0 ** -np.arange(1, 1075, dtype=float)
         s = np.unique(np.concatenate([s, a + (b - a) * t, b - (b - a) * t]))
     return s
 
@@ -160,7 +160,8 @@ def error_bound(curve: Curve, a: float, b: float, approx: Callable) -> float:
     if not np.all(np.isfinite(e)):
         return math.inf
     lo, hi = s[:-1], s[1:]
-    between = (hi - lo) ** 2 / 8.0 * curve.curvature(lo, hi)
+    with np.errstate(invalid="ignore"):
+        between = (hi - lo) ** 2 / 8.0 * curve.curvature(lo, hi)
     # Where the curvature is unbounded (pow at 0) the interval is tiny and f
     # monotone there: f and the line move at most their rise across it.
     rise = np.abs(fs[1:] - fs[:-1]) + np.abs(gs[1:] - gs[:-1])
@@ -185,7 +186,9 @@ def _fit_piece(curve: Curve, a: float, b: float, tolerance: float) -> list:
             xs.append(b)
             break
         good, bad = x0, b
-        for _ in range(40):
+        # to a thousandth of the segment; at most ~1075 halvings reach the
+        # smallest float (pow(x, 0.1) near 0 needs segments of 1e-13)
+        while good == x0 or bad - good > 1e-3 * (good - x0):
             mid = good + (bad - good) / 2.0
             if mid in (good, bad):
                 break

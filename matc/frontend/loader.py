@@ -28,6 +28,7 @@ from matc.limits import MAX_IMPORT_NAME_CHARS, MAX_TEXT_BYTES
 from matc.report import remember_source
 from matc.frontend import ast as A
 from matc.frontend.builtins import BUILTINS
+from matc.frontend.approximate import DEFAULT_APPROX_ERROR
 from matc.frontend.lower import MaterialLowering, ModuleScope
 from matc.frontend.parser import parse
 
@@ -100,9 +101,11 @@ def _inside(real: str, root: str) -> bool:
         return False
 
 
-def load_source(text: str, path: str, import_path: Sequence[str] = ()) -> Loaded:
+def load_source(text: str, path: str, import_path: Sequence[str] = (),
+                approx_error: float = DEFAULT_APPROX_ERROR) -> Loaded:
     """Parse and lower one file (and read what it imports; ``import_path``:
-    directories searched before $MATC_PATH, and allowed as it is)."""
+    directories searched before $MATC_PATH, and allowed as it is;
+    ``approx_error``: the target error of built-ins lowered to ramps)."""
     diags: list[Diagnostic] = []
     module, syntax = parse(text, path)
     diags += syntax
@@ -125,7 +128,7 @@ def load_source(text: str, path: str, import_path: Sequence[str] = ()) -> Loaded
                               [Note("first defined here", seen[item.name].name_span)]))
             continue
         seen[item.name] = item
-        m = MaterialLowering(item, scope, diags).run()
+        m = MaterialLowering(item, scope, diags, approx_error).run()
         if m is not None:
             materials.append(m)
     # An import is used when a function used here comes from it or from

@@ -163,7 +163,7 @@ class MaterialLowering:
         the graph is whole and ranges can be known.  One whose argument
         failed or lies on a cycle (both reported) is left a constant."""
         from matc.ir.graph import CycleError
-        from matc.passes.ranges import fragment_ranges
+        from matc.passes.ranges import range_of
         skip = set()
         for p in self.pending:
             try:
@@ -172,7 +172,7 @@ class MaterialLowering:
                 needs = None
             if needs is None or self.stand_ins.intersection(needs):
                 skip.add(p.fid)
-        frags, diags = approximate.resolve(frags, self.pending, self.approx_error, fragment_ranges, skip)
+        frags, diags = approximate.resolve(frags, self.pending, self.approx_error, range_of, skip)
         self.diags.extend(diags)
         return frags
 

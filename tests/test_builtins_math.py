@@ -1,0 +1,289 @@
+"""The math built-ins: what each lowers to, that the lowered fragments compute
+the function (float64 evaluator) within the error lint reports, and that
+the reported error is within the target, for random ranges and targets."""
+import math
+import re
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from matc.frontend import approximate, fit
+from matc.frontend.loader import load_source
+from matc.ir import fragments as ir
+from matc.ir.fragments import Clamp, Color, Matrix, Ramp
+from matc.passes import run_pipeline
+from matc.runtime.evaluate import evaluate
+
+F64 = np.float64
+
+
+def lowered(src, approx_error=approximate.DEFAULT_APPROX_ERROR):
+    return load_source(src, "t.mat", approx_error=approx_error)
+
+
+def material(src, **kw):
+    r = lowered(src, **kw)
+    errors = [d for d in r.diagnostics if d.level >= 2]
+    assert not errors, errors
+    return r.materials[0], r.diagnostics
+
+
+def body(expr, pre=""):
+    return ('material m {\n    u = geometry("map_u", "map_u", "map_u")\n    uv = geometry("map_u", "map_v", "")\n'
+            f'{pre}    x = {expr}\n    output color(x)\n}}\n')
+
+
+def counts(m):
+    live = [f for f in m.fragments.values() if not isinstance(f, ir.Output)]
+    out = {}
+    for f in live:
+        out[type(f).__name__] = out.get(type(f).__name__, 0) + 1
+    return out
+
+
+def at(m, u, v=None):
+    u = np.asarray(u, F64)
+    pts = {"u": u, "v": np.full_like(u, 0.5) if v is None else np.asarray(v, F64)}
+    return evaluate(m, points=pts, dtype=F64)
+
+
+def reported(diags):
+    """The max errors N121 notes report, in source order."""
+    return [float(re.search(r"max error ([0-9.e+-]+)", d.message).group(1)) for d in diags if d.code == "N121"]
+
+
+U = np.concatenate([np.linspace(0.0, 1.0, 4001), np.random.default_rng(1).random(2000)])
+
+
+# --------------------------------------------------------------------------- exact lowerings
+
+
+def test_min_max_keep_a_constant_limit_as_one_clamp():
+    m, _ = material(body("min(u, 0.25) + max(u, rgb(0.1, 0.2, 0.3))"))
+    assert counts(m) == {"Geometry": 2, "Clamp": 2, "Blender": 1}
+
+
+@pytest.mark.parametrize("func,exact", [("min", np.minimum), ("max", np.maximum)])
+def test_min_max_of_two_signals(func, exact):
+    m, _ = material(body(f"{func}(u, 1 - u)"))
+    c = counts(m)
+    assert c["Clamp"] == 1 and c["Blender"] == 3      # 1 - u, a - b, and the sum
+    got = at(m, U)
+    assert np.array_equal(got[:, 0], exact(U, 1 - U))
+
+
+def test_abs_is_a_clamp_a_matrix_and_a_blender_and_exact():
+    m, _ = material(body("abs(u - 0.5)"))
+    frags = [f for f in m.fragments.values() if isinstance(f, (Clamp, Matrix))]
+    assert len(frags) == 2
+    got = at(m, U)
+    assert np.array_equal(got[:, 0], np.abs(U - 0.5))
+
+
+def test_saturate_and_remap():
+    m, _ = material(body("saturate(u * 3 - 1) + remap(u, 0.25, 0.75, 10, 20)"))
+    got = at(m, U)
+    want = np.clip(U * 3 - 1, 0, 1) + (10 + (U - 0.25) * (20 - 10) / 0.5)
+    assert np.allclose(got[:, 0], want, rtol=0, atol=1e-12)
+
+
+def test_remap_is_per_channel_and_one_matrix():
+    m, _ = material(body("remap(uv, rgb(0, 0, 0), rgb(1, 2, 4), 0, 1)"))
+    assert counts(m).get("Matrix") == 1
+    got = at(m, [0.5], [0.5])
+    assert np.allclose(got[0], [0.5, 0.25, 0.0])
+
+
+def test_step_is_exact_at_and_beside_the_edge():
+    m, diags = material(body("step(0.5, u)"))
+    ramps = [f for f in m.fragments.values() if isinstance(f, Ramp)]
+    assert len(ramps) == 1 and len(ramps[0].points) == 2
+    edge = np.array([np.nextafter(0.5, 0), 0.5, np.nextafter(0.5, 1), 0.0, 1.0])
+    assert at(m, edge)[:, 0].tolist() == [0.0, 1.0, 1.0, 0.0, 1.0]
+    assert not reported(diags)
+
+
+def test_step_of_a_colour_edge_is_per_channel():
+    m, _ = material(body("step(rgb(0.25, 0.5, 0.75), u)"))
+    assert counts(m)["Ramp"] == 3
+    assert at(m, [0.6])[0].tolist() == [1.0, 1.0, 0.0]
+
+
+def test_smoothstep_is_glsl_smoothstep():
+    m, _ = material(body("smoothstep(0.2, 0.8, u) + smoothstep(1, 0, u) * 10"))
+    t = np.clip((U - 0.2) / 0.6, 0, 1)
+    s = np.clip(U, 0, 1)
+    want = t * t * (3 - 2 * t) + (1 - s * s * (3 - 2 * s)) * 10
+    assert np.allclose(at(m, U)[:, 0], want, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("func,arg,exact", [
+    ("floor", "u * 7.5 - 2", np.floor),
+    ("fract", "u * 30 - 3.5", lambda x: x - np.floor(x)),
+    ("mod", "u * 3, 0.7", lambda x: np.mod(x, 0.7)),
+])
+def test_step_functions_are_exact_over_the_proven_range(func, arg, exact):
+    m, diags = material(body(f"{func}({arg})"))
+    assert not reported(diags)
+    xs = at(material(body(arg.split(",")[0]))[0], U)[:, 0]
+    assert np.max(np.abs(at(m, U)[:, 0] - exact(xs))) <= 1e-12
+
+
+def test_mod_by_a_colour_is_per_channel():
+    m, _ = material(body("mod(u * 3 - 1, rgb(0.3, 0.5, 0.9))"))
+    xs = at(material(body("u * 3 - 1"))[0], U)[:, 0]
+    got = at(m, U)
+    for c, y in enumerate((0.3, 0.5, 0.9)):
+        assert np.max(np.abs(got[:, c] - np.mod(xs, y))) <= 1e-12
+
+
+def test_pow_by_small_whole_numbers_multiplies():
+    m, diags = material(body("pow(u, 3)"))
+    assert counts(m) == {"Geometry": 2, "Blender": 2}
+    assert not reported(diags)
+    assert np.array_equal(at(m, U)[:, 0], U * U * U)
+
+
+# --------------------------------------------------------------------------- approximations
+
+
+@pytest.mark.parametrize("expr,exact,lo,hi", [
+    ("sin(u * 6.283185307179586)", np.sin, 0.0, 2 * math.pi),
+    ("cos(u * 4 - 2)", np.cos, -2.0, 2.0),
+    ("pow(u, 2.2)", lambda x: x ** 2.2, 0.0, 1.0),
+    ("pow(u, 0.4545)", lambda x: x ** 0.4545, 0.0, 1.0),
+    ("sqrt(u * 4)", np.sqrt, 0.0, 4.0),
+])
+def test_approximation_is_within_the_reported_error(expr, exact, lo, hi):
+    m, diags = material(body(expr))
+    errs = reported(diags)
+    assert len(errs) == 1 and 0 < errs[0] <= approximate.DEFAULT_APPROX_ERROR
+    note = next(d for d in diags if d.code == "N121")
+    assert note.span is not None and note.span.line == 4
+    arg = expr[expr.index("(") + 1:-1].split(", 2.2")[0].split(", 0.4545")[0]
+    xs = at(material(body(arg))[0], U)[:, 0]
+    assert xs.min() >= lo - 1e-12 and xs.max() <= hi + 1e-12
+    got = at(m, U)[:, 0]
+    assert np.max(np.abs(got - exact(xs))) <= errs[0]
+
+
+def test_colour_arguments_are_per_channel():
+    m, diags = material(body("sin(uv * 3)"))
+    ramps = [f for f in m.fragments.values() if isinstance(f, Ramp)]
+    assert {int(r.channel) for r in ramps} == {0, 1, 2}
+    got = at(m, U, 1 - U)
+    err = reported(diags)[0]
+    assert np.max(np.abs(got[:, 0] - np.sin(U * 3))) <= err
+    assert np.max(np.abs(got[:, 1] - np.sin((1 - U) * 3))) <= err
+    assert np.max(np.abs(got[:, 2] - 0.0)) <= err
+
+
+def test_grey_arguments_need_one_chain():
+    m, _ = material(body("sin(noise(perlin, uv * 4) * 3)"))
+    ramps = [f for f in m.fragments.values() if isinstance(f, Ramp)]
+    assert ramps and all(int(r.channel) == 0 for r in ramps)
+    assert all(p.red == p.green == p.blue for r in ramps for p in r.points)
+
+
+def test_long_ranges_chain_ramps_within_the_point_limit():
+    m, diags = material(body("sin(u * 40)"))
+    ramps = [f for f in m.fragments.values() if isinstance(f, Ramp)]
+    assert len(ramps) > 1 and all(len(r.points) <= ir.RAMP_MAX_POINTS for r in ramps)
+    got = at(m, U)[:, 0]
+    assert np.max(np.abs(got - np.sin(U * 40))) <= reported(diags)[0]
+
+
+def test_target_error_sets_the_points():
+    loose, d1 = material(body("sin(u * 6)"), approx_error=1 / 64)
+    tight, d2 = material(body("sin(u * 6)"), approx_error=1 / 65536)
+    n = [sum(len(f.points) for f in m.fragments.values() if isinstance(f, Ramp)) for m in (loose, tight)]
+    assert n[0] < n[1]
+    assert reported(d1)[0] <= 1 / 64 and reported(d2)[0] <= 1 / 65536
+
+
+def test_constant_arguments_are_exact_and_fold():
+    m, diags = material(body("sin(0.5) * u", pre="    p = ramp(u) { 0: #000000  sin(0.5): #ffffff }\n"))
+    assert not reported(diags)
+    ramp = next(f for f in m.fragments.values() if isinstance(f, Ramp) and len(f.points) == 2)
+    assert ramp.points[1].pos == math.sin(0.5)
+    m2, _ = run_pipeline(m)
+    assert any(isinstance(f, Color) and f.red == math.sin(0.5) for f in m2.fragments.values())
+
+
+# --------------------------------------------------------------------------- errors
+
+
+def codes(src):
+    return [(d.code, d.message) for d in lowered(src).diagnostics if d.level >= 2]
+
+
+def test_an_unbounded_argument_says_how_to_bound_it():
+    got = codes(body("sin(animation(\"pulse\"))"))
+    assert len(got) == 1 and got[0][0] == "E120"
+    assert "clamp(x, lo, hi)" in got[0][1] and "scene file" in got[0][1]
+    assert codes(body("sin(clamp(animation(\"pulse\"), 0, 3))")) == []
+
+
+def test_pow_of_a_negative_range_asks_for_max():
+    got = codes(body("pow(u - 0.5, 2.2)"))
+    assert got[0][0] == "E120" and "max(x, 0)" in got[0][1]
+
+
+def test_too_many_steps_is_an_error():
+    got = codes(body("fract(u * 100000)"))
+    assert got[0][0] == "E120" and "ramps" in got[0][1]
+
+
+@pytest.mark.parametrize("expr,word", [("mod(u, 0)", "mod()"), ("remap(u, 1, 1, 0, 1)", "remap()"),
+                                       ("smoothstep(0.5, 0.5, u)", "smoothstep()")])
+def test_bad_constants_are_bad_arguments(expr, word):
+    got = codes(body(expr))
+    assert got and got[0][0] == "E107" and word in got[0][1]
+
+
+def test_a_failed_argument_is_not_reported_again():
+    got = codes(body("sin(nosuch + u)"))
+    assert [c for c, _ in got] == ["E104"]
+
+
+# --------------------------------------------------------------------------- the fitting, by property
+
+
+FUNCS = st.sampled_from(["sin", "cos", "pow", "sqrt"])
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(func=FUNCS, lo=st.floats(-12, 12), width=st.floats(1e-3, 20), p=st.floats(0.1, 4.5),
+       target_exp=st.floats(2, 14), seed=st.integers(0, 2 ** 16))
+def test_lowered_ramps_stay_within_the_reported_error(func, lo, width, p, target_exp, seed):
+    target = 2.0 ** -target_exp
+    if func in ("pow", "sqrt"):
+        lo, width = abs(lo) / 2, min(width, 8.0)
+    hi = lo + width
+    k = (p,) if func == "pow" else ()
+    try:
+        low = approximate.fit_channel(func, k, lo, hi, target)
+    except ValueError as e:
+        assume("ramps of" not in str(e))      # too wide for the target: an error, tested above
+        raise
+    assert low.error <= target
+    assert all(len(part) <= ir.RAMP_MAX_POINTS for part in low.chain)
+    curve = approximate._curve(func, k)
+    breaks = np.array([x for part in low.chain for x, _ in part])
+    xs = np.concatenate([np.linspace(lo, hi, 20001), np.random.default_rng(seed).uniform(lo, hi, 5000),
+                         breaks, lo + (hi - lo) * 2.0 ** -np.arange(1, 50)])
+    err = np.max(np.abs(fit.chain_value(low.chain, xs) - curve.f(xs)))
+    assert err <= low.error
+
+
+@settings(max_examples=25, deadline=None)
+@given(lo=st.floats(-30, 30), width=st.floats(0, 25), y=st.floats(0.1, 3))
+def test_stepped_functions_are_exact(lo, width, y):
+    hi = lo + width
+    for func, k in (("fract", ()), ("floor", ()), ("mod", (y,))):
+        low = approximate.fit_channel(func, k, lo, hi, approximate.DEFAULT_APPROX_ERROR)
+        curve = approximate._curve(func, k)
+        xs = np.concatenate([np.linspace(lo, hi, 5001), [x for part in low.chain for x, _ in part]])
+        assert np.max(np.abs(fit.chain_value(low.chain, xs) - curve.f(xs))) <= 1e-12 * max(1.0, abs(hi), abs(lo))
