@@ -80,7 +80,8 @@ def compile(sources, *, target: str = "bytes", optimise: bool = True, emit_ir: b
             input_format: Optional[str] = None, materials: Optional[Sequence[str]] = None, scene=None,
             node_id: int = 0, create_node: bool = False, real64_order: str = "reference",
             glsl_version: str = "450", glsl_form: str = "functions", glsl_output: str = "color",
-            glsl_side: str = "front", interface: bool = False, warnings_as_errors: bool = False) -> Compiled:
+            glsl_side: str = "front", interface: bool = False, warnings_as_errors: bool = False,
+            approx_error: Optional[float] = None) -> Compiled:
     """Read, check and optimise ``sources`` (``optimise=False``: -O0, check only)
     and emit ``target``: "bytes" (Verse protocol), "json" or "glsl".  The
     diagnostics include lint's warnings; ``warnings_as_errors`` (-W error) makes
@@ -89,7 +90,8 @@ def compile(sources, *, target: str = "bytes", optimise: bool = True, emit_ir: b
     its context gives the uniforms' initial values.  The other keywords are
     matc-compile(1)'s options of the same names."""
     res = compile_paths(_sources(sources), optimise=optimise, emit_ir=emit_ir, kind=input_format,
-                        materials=materials, scene=scene, warnings_as_errors=warnings_as_errors)
+                        materials=materials, scene=scene, warnings_as_errors=warnings_as_errors,
+                        approx_error=approx_error)
     got = Compiled(program=res.program, diagnostics=list(res.diagnostics))
     if emit_ir:
         # The material's name comes from the input (a JSON file may put anything in it).
@@ -146,17 +148,19 @@ class Linted(Outcome):
 
 def lint(sources, *, input_format: Optional[str] = None, scene=None, select: Optional[Sequence[str]] = None,
          ignore: Sequence[str] = (), fail_on: Optional[str] = None, exclude: Sequence[str] = (),
-         config: Optional[str] = None, isolated: bool = False, cache: bool = False) -> Linted:
+         config: Optional[str] = None, isolated: bool = False, cache: bool = False,
+         approx_error: Optional[float] = None) -> Linted:
     """Every diagnostic for ``sources`` (a directory: the files below it):
     errors, then what is legal but suspicious (after ``scene``, a scene
     file, as for compile), less what inline suppressions and each file's
     configuration hide (matc-lint(1), CONFIGURATION).  The keywords are
     matc lint's options of the same names (``isolated``: read no
     configuration file; ``cache``: keep findings in the user's cache directory, as the
-    command does unless --no-cache)."""
+    command does unless --no-cache; ``approx_error``: the target error of
+    built-ins lowered to ramps, over the configuration's)."""
     from matc.project.config import Overrides
     overrides = Overrides(config=config, isolated=isolated, select=tuple(select) if select is not None else None,
-                          ignore=tuple(ignore), fail_on=fail_on, exclude=tuple(exclude))
+                          ignore=tuple(ignore), fail_on=fail_on, exclude=tuple(exclude), approx_error=approx_error)
     try:
         res = lint_inputs(_sources(sources), kind=input_format, scene=scene, overrides=overrides, cache=cache)
     except MatcError as e:          # a broken configuration file (E902)

@@ -61,6 +61,12 @@ def _scene(scene, diags: list):
         return None
 
 
+def _range_context(scene):
+    """The BakeContext the ranges of built-ins lowered to ramps are proven in
+    (a scene's layer ranges, lights, animations), None: the default."""
+    return scene.context() if scene is not None else None
+
+
 def _apply_scene(m: Material, scene, diags: list) -> Material:
     if scene is None:
         return m
@@ -71,7 +77,7 @@ def _apply_scene(m: Material, scene, diags: list) -> Material:
 
 
 def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None,
-             warnings_as_errors=False) -> CompileResult:
+             warnings_as_errors=False, approx_error=None) -> CompileResult:
     from matc.passes import PIPELINE, run_pipeline
     from matc.passes.lint import lint_material
     from matc.ir.printer import format_material
@@ -89,11 +95,12 @@ def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None,
     imports: set = set()
     configs = Configs()
     for p in paths:
-        try:        # the configuration's import-path holds for compile as for lint
-            import_path = configs.for_path(source_name(p) if not isinstance(p, Source) else "-").import_path
+        try:        # the configuration's import-path and approx-error hold for compile as for lint
+            settings = configs.for_path(source_name(p) if not isinstance(p, Source) else "-")
         except MatcError as e:
             return CompileResult(None, _sorted(list(e.diagnostics)), dumps)
-        inp = read_input(p, kind, import_path=import_path)
+        inp = read_input(p, kind, import_path=settings.import_path,
+                         approx_error=approx_error or settings.approx_error, range_context=_range_context(scene))
         diags += inp.diagnostics
         imports.update(inp.imports)
         for m in _select(inp.materials, materials_wanted, inp.path, diags):
@@ -126,14 +133,17 @@ def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None,
 
 def compile_paths(paths: Sequence[str], *, optimise: bool = True, emit_ir: bool = False,
                   kind: Optional[str] = None, materials: Optional[Sequence[str]] = None,
-                  scene=None, warnings_as_errors: bool = False) -> CompileResult:
+                  scene=None, warnings_as_errors: bool = False,
+                  approx_error: Optional[float] = None) -> CompileResult:
     """Read, check and optimise every material of ``paths`` ("-" is stdin; a
     matc.system.inputs.Source is text or bytes given directly), with lint's
     warnings among the diagnostics (``warnings_as_errors``: as errors, so
-    nothing compiles while there are any).
+    nothing compiles while there are any).  ``approx_error``: the target error
+    of built-ins lowered to ramps (None: the configuration's, default 1/1024).
     ``scene`` (a matc.readers.scene.Scene or a scene file path) first prunes each
     material to what that scene renders (matc.readers.scene.apply_scene)."""
-    return run_deep(_compile, list(paths), optimise, emit_ir, kind, materials, scene, warnings_as_errors)
+    return run_deep(_compile, list(paths), optimise, emit_ir, kind, materials, scene, warnings_as_errors,
+                    approx_error)
 
 
 @dataclass(frozen=True)
@@ -142,6 +152,7 @@ class _Job:
     path: object                        # a path, "-" or a Source
     data: Optional[bytes]
     import_path: tuple = ()
+    approx_error: Optional[float] = None
 
 
 def _lint(jobs, kind, scene=None) -> tuple[list, list]:
@@ -154,7 +165,8 @@ def _lint(jobs, kind, scene=None) -> tuple[list, list]:
     scene = _scene(scene, common)
     out = []
     for j in jobs:
-        inp = read_input(j.path, kind, j.data, j.import_path)
+        inp = read_input(j.path, kind, j.data, j.import_path, approx_error=j.approx_error,
+                         range_context=_range_context(scene))
         diags = list(inp.diagnostics)
         for m in inp.materials:
             m = _apply_scene(m, scene, diags)
@@ -269,9 +281,9 @@ def lint_inputs(paths: Sequence, *, kind: Optional[str] = None, scene=None, over
         data = _pre_read(p, kind)
         key = None
         if cache and isinstance(p, (str, os.PathLike)) and name != "<stdin>" and data is not None:
-            key = lint_cache.entry_key(name, kind, data, s.import_path)
+            key = lint_cache.entry_key(name, kind, data, s.import_path, s.approx_error)
         raw.append(lint_cache.load(lint_cache.cache_dir(s.root), key) if key else None)
-        jobs.append(_Job(p, data, s.import_path))
+        jobs.append(_Job(p, data, s.import_path, s.approx_error))
         settings.append(s)
         keys.append(key)
     misses = [i for i, r in enumerate(raw) if r is None]

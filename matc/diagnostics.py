@@ -60,9 +60,9 @@ CODES: dict[str, Code] = {c.code: c for c in (
     Code("E109", "too-deep", _E, "Expressions nested deeper than matc accepts."),
     Code("E110", "not-constant", _E, "A value that must be known at compile time (clamp limit, ramp point, volume color) depends on the surface."),
     Code("E111", "bad-enum", _E, "A word that is not one of the allowed enumeration values."),
+    Code("E112", "read-error", _E, "An input file cannot be read or decoded as text.", READ),
     Code("E120", "unbounded-argument", _E, "A built-in that lowers to ramps (sin, fract, pow, ...) of an argument whose range the value-range analysis cannot bound, or that would need too many ramps; bound it with clamp(x, lo, hi) or a scene file's layer range."),
     Code("N121", "approximation-error", _N, "A built-in lowered to ramps that approximate it (sin, cos, pow, sqrt): how many ramps, over which range, and the largest error against the exact function there."),
-    Code("E112", "read-error", _E, "An input file cannot be read or decoded as text.", READ),
     # validation of the graph
     Code("E200", "bad-field", _E, "A fragment field holds a value of the wrong type."),
     Code("E201", "enum-out-of-range", _E, "An enumeration field holds a value the protocol does not define."),

@@ -10,7 +10,7 @@ from matc.runtime import engines as _engines
 from matc.diagnostics import Severity
 from matc.limits import MAX_SAMPLES
 from matc.commands.common import show
-from matc.commands.options import (FINITE, INPUT_KINDS, SIZE, LABEL_RENAMES, Renamed, RenamedOptions,
+from matc.commands.options import (FINITE, INPUT_KINDS, approx_error_option, SIZE, LABEL_RENAMES, Renamed, RenamedOptions,
                                    color_option, input_kind)
 
 
@@ -72,9 +72,11 @@ class _Progress:
 @click.option("--shrink-constant", is_flag=True, help="Write a bake whose pixels are all equal as 1x1.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no notes.")
 @click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True)
+@approx_error_option
 @color_option
 def command(file, out, material, label, side, size, samples, precision, fmt, engine, scene, layers, bitmaps,
-            lights, environment, normal, view, alternative, time_, shrink_constant, quiet, input_format, color):
+            lights, environment, normal, view, alternative, time_, shrink_constant, quiet, input_format, color,
+            approx_error=None):
     """Bake FILE's material to a texture: its OUTPUT on the bake plane (the unit
     square, u right, v up, viewed head-on), lit by the bake context.
 
@@ -86,7 +88,8 @@ def command(file, out, material, label, side, size, samples, precision, fmt, eng
     settings = BakeSettings(output=label, side=side, width=width, height=height, samples=samples,
                             precision=precision, format=fmt, engine=engine, shrink_constant=shrink_constant)
     options = api.ContextOptions(scene=scene, layers=layers, bitmaps=bitmaps, lights=lights,
-                                 environment=environment, time=time_, alternative=alternative)
+                                 environment=environment, time=time_, alternative=alternative,
+                                 approx_error=approx_error)
     bar = _Progress(not quiet and sys.stderr.isatty(), f"{width}x{height}")
     try:
         res = api.bake_texture(file, out, settings=settings, material=material, context=options, normal=normal,

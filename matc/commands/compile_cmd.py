@@ -6,7 +6,7 @@ import click
 from matc import api
 from matc.diagnostics import MatcError, Severity, exit_status
 from matc.commands.common import guard_outputs, show, write_file, write_output
-from matc.commands.options import INPUT_KINDS, Renamed, RenamedOptions, color_option, input_kind
+from matc.commands.options import INPUT_KINDS, approx_error_option, Renamed, RenamedOptions, color_option, input_kind
 
 TARGETS = ["bytes", "json"]
 
@@ -58,10 +58,11 @@ def _targets():
               show_default=True,
               help="error: treat lint's warnings as errors (exit 1, nothing written), as gcc's -Werror.")
 @click.option("-q", "--quiet", is_flag=True, help="Do not print warnings (errors are always printed).")
+@approx_error_option
 @color_option
 def command(files, target, out, opt, emit_what, node_id, create_node, real64_order, materials,
             input_format, color, glsl_version="450", glsl_form="functions", glsl_output="color",
-            glsl_side="front", interface_out=None, scene=None, warnings="show", quiet=False):
+            glsl_side="front", interface_out=None, scene=None, warnings="show", quiet=False, approx_error=None):
     """Compile material FILEs ("-" reads standard input).
 
     Diagnostics go to standard error: errors, and the warnings matc lint
@@ -74,7 +75,8 @@ def command(files, target, out, opt, emit_what, node_id, create_node, real64_ord
                       input_format=input_kind(input_format), materials=materials, scene=scene, node_id=node_id,
                       create_node=create_node, real64_order=real64_order, glsl_version=glsl_version,
                       glsl_form=glsl_form, glsl_output=glsl_output, glsl_side=glsl_side,
-                      interface=interface_out is not None, warnings_as_errors=warnings == "error")
+                      interface=interface_out is not None, warnings_as_errors=warnings == "error",
+                      approx_error=approx_error)
     show(res.diagnostics, color, Severity.ERROR if quiet else Severity.NOTE)
     if res.stage == "check" and emit_what != "ir":
         n = sum(1 for d in res.diagnostics if d.level >= Severity.ERROR)

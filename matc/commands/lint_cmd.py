@@ -10,7 +10,7 @@ from matc.diagnostics import Severity, exit_status
 from matc.display import display_path
 from matc.report import FORMATS
 from matc.commands.common import guard_outputs, show, use_color, write_output
-from matc.commands.options import INPUT_KINDS, color_option, input_kind
+from matc.commands.options import INPUT_KINDS, approx_error_option, color_option, input_kind
 
 FAIL_ON = ("error", "warning", "note", "never")
 
@@ -77,8 +77,9 @@ def _statistics(diags) -> str:
 @click.option("--diff", "fix_diff", is_flag=True, help="Change nothing; print a unified diff of what --fix would "
                                                        "change, and exit 1 if it would change anything.")
 @color_option
+@approx_error_option
 def command(files, fmt, fail_on, select, ignore, exclude, config_file, isolated, statistics, no_cache, out,
-            input_format, color, scene=None, fix=False, fix_diff=False):
+            input_format, color, scene=None, fix=False, fix_diff=False, approx_error=None):
     """Check material FILEs and report every finding, not just the first.  A
     directory is walked for .mat, .vml, .json and .bin files.  Settings come
     from the closest pyproject.toml ([tool.matc]) or matc.toml, and flags.
@@ -98,7 +99,8 @@ def command(files, fmt, fail_on, select, ignore, exclude, config_file, isolated,
         if fix_diff or trouble:
             raise SystemExit(exit_status(trouble, findings=changed))
     res = api.lint(files, input_format=input_kind(input_format), scene=scene, select=select, ignore=ignore or (),
-                   fail_on=fail_on, exclude=exclude, config=config_file, isolated=isolated, cache=not no_cache)
+                   fail_on=fail_on, exclude=exclude, config=config_file, isolated=isolated, cache=not no_cache,
+                   approx_error=approx_error)
     diags = res.diagnostics
     if statistics:
         text = _statistics(diags)

@@ -16,6 +16,26 @@ def input_kind(value: str):
     return None if value == "auto" else value
 
 
+class ApproxError(click.ParamType):
+    """--approx-error: a number or a fraction in (0, 1] (``1/1024``, ``0.001``)."""
+    name = "ERROR"
+
+    def convert(self, value, param, ctx):
+        from matc.frontend.approximate import parse_approx_error
+        if isinstance(value, float):
+            return value
+        try:
+            return parse_approx_error(value)
+        except ValueError as e:
+            self.fail(display(str(e)), param, ctx)
+
+
+def approx_error_option(f):
+    return click.option("--approx-error", type=ApproxError(), default=None,
+                        help="The largest error of a built-in lowered to ramps (sin, pow, ...) over its "
+                             "argument's range (default: the configuration's approx-error, else 1/1024).")(f)
+
+
 def color_option(f):
     return click.option("--color", type=click.Choice(["auto", "always", "never"]), default="auto",
                         show_default=True, help="Colour diagnostics.")(f)

@@ -42,6 +42,24 @@ RANGE_FREE = frozenset({"step", "smoothstep"})
 RAMP_LOWERED = APPROXIMATED | {"floor", "fract", "mod"} | RANGE_FREE
 
 
+def parse_approx_error(text) -> float:
+    """A target error as the command line and matc.toml write it: a number
+    (0.001, 1e-3) or a fraction (1/1024), above 0 and at most 1; ValueError
+    (saying so) otherwise."""
+    try:
+        if isinstance(text, str) and "/" in text:
+            num, den = text.split("/", 1)
+            value = float(num) / float(den)
+        else:
+            value = float(text)
+    except (ValueError, ZeroDivisionError, TypeError):
+        value = math.nan
+    if isinstance(text, bool) or not (0.0 < value <= 1.0):
+        raise ValueError(f"an approximation error must be a number above 0 and at most 1, such as 1/1024 "
+                         f"or 0.001, not {text!r}")
+    return value
+
+
 @dataclass(frozen=True)
 class Pending:
     """A call lowered to a placeholder: ``fid`` is the placeholder ramp."""

@@ -102,10 +102,11 @@ def _inside(real: str, root: str) -> bool:
 
 
 def load_source(text: str, path: str, import_path: Sequence[str] = (),
-                approx_error: float = DEFAULT_APPROX_ERROR) -> Loaded:
+                approx_error: float = DEFAULT_APPROX_ERROR, range_context=None) -> Loaded:
     """Parse and lower one file (and read what it imports; ``import_path``:
     directories searched before $MATC_PATH, and allowed as it is;
-    ``approx_error``: the target error of built-ins lowered to ramps)."""
+    ``approx_error``: the target error of built-ins lowered to ramps, over
+    the ranges proven in ``range_context``, a BakeContext or None: the default)."""
     diags: list[Diagnostic] = []
     module, syntax = parse(text, path)
     diags += syntax
@@ -128,7 +129,7 @@ def load_source(text: str, path: str, import_path: Sequence[str] = (),
                               [Note("first defined here", seen[item.name].name_span)]))
             continue
         seen[item.name] = item
-        m = MaterialLowering(item, scope, diags, approx_error).run()
+        m = MaterialLowering(item, scope, diags, approx_error, range_context).run()
         if m is not None:
             materials.append(m)
     # An import is used when a function used here comes from it or from

@@ -100,9 +100,10 @@ class ModuleScope:
 
 class MaterialLowering:
     def __init__(self, decl: A.MaterialDecl, scope: ModuleScope, diags: list,
-                 approx_error: float = approximate.DEFAULT_APPROX_ERROR):
+                 approx_error: float = approximate.DEFAULT_APPROX_ERROR, range_context=None):
         self.decl = decl
         self.approx_error = approx_error
+        self.range_context = range_context      # the BakeContext ranges are proven in (None: the default)
         self.pending: list[Pending] = []         # calls lowered to placeholder ramps (matc.frontend.approximate)
         self.scope = scope
         self.diags = diags
@@ -172,7 +173,8 @@ class MaterialLowering:
                 needs = None
             if needs is None or self.stand_ins.intersection(needs):
                 skip.add(p.fid)
-        frags, diags = approximate.resolve(frags, self.pending, self.approx_error, range_of, skip)
+        frags, diags = approximate.resolve(frags, self.pending, self.approx_error,
+                                           lambda fs, i: range_of(fs, i, self.range_context), skip)
         self.diags.extend(diags)
         return frags
 

@@ -84,10 +84,10 @@ def code_fingerprint() -> str:
     return h.hexdigest()
 
 
-def entry_key(name: str, kind: Optional[str], data: bytes, import_path) -> str:
+def entry_key(name: str, kind: Optional[str], data: bytes, import_path, approx_error: float = 0.0) -> str:
     h = blake2b()
     for part in (_FORMAT, code_fingerprint(), name, os.getcwd(), kind or "", os.environ.get("MATC_PATH", ""),
-                 "\0".join(import_path)):
+                 "\0".join(import_path), repr(approx_error)):
         h.update(part.encode("utf-8", "surrogateescape") + b"\0")
     h.update(blake2b(data).digest())
     return h.hexdigest()

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field, replace
 from typing import Optional
 
 from matc.diagnostics import CODES, MatcError, Severity, diag
+from matc.frontend.approximate import DEFAULT_APPROX_ERROR, parse_approx_error
 from matc.ir.fragments import Span
 
 CONFIG_NAMES = ("matc.toml", "pyproject.toml")
@@ -30,7 +31,8 @@ FAIL_ON = {"error": Severity.ERROR, "warning": Severity.WARNING, "note": Severit
 #: Directories a walk never enters unless ``exclude`` says otherwise (hidden ones are skipped anyway).
 DEFAULT_EXCLUDE = (".git", ".hg", ".svn", ".venv", "venv", "node_modules", "__pycache__",
                    "build", "dist", "site-packages")
-_KEYS = ("select", "ignore", "per-file-ignores", "fail-on", "exclude", "extend-exclude", "import-path")
+_KEYS = ("select", "ignore", "per-file-ignores", "fail-on", "exclude", "extend-exclude", "import-path",
+         "approx-error")
 #: Tables of the same file that other commands read (matc-build(1)'s manifest).
 _OTHER_COMMANDS = ("build",)
 
@@ -48,6 +50,7 @@ class Settings:
     exclude: tuple[str, ...] = DEFAULT_EXCLUDE
     extend_exclude: tuple[str, ...] = ()
     import_path: tuple[str, ...] = ()       # absolute directories
+    approx_error: float = DEFAULT_APPROX_ERROR     # target error of built-ins lowered to ramps
 
     def reports(self, code: str, path: str) -> bool:
         """Whether a diagnostic ``code`` found in ``path`` is shown."""
@@ -98,11 +101,13 @@ class Overrides:
     ignore: tuple[str, ...] = ()
     fail_on: Optional[str] = None
     exclude: tuple[str, ...] = ()
+    approx_error: Optional[float] = None
 
     def apply(self, s: Settings) -> Settings:
         return replace(s, select=self.select if self.select is not None else s.select,
                        ignore=s.ignore + self.ignore, fail_on=self.fail_on or s.fail_on,
-                       extend_exclude=s.extend_exclude + self.exclude)
+                       extend_exclude=s.extend_exclude + self.exclude,
+                       approx_error=self.approx_error or s.approx_error)
 
 
 def _matches(code: str, selectors) -> bool:
@@ -274,6 +279,11 @@ def load_config(path: str) -> Settings:
             got[key.replace("-", "_")] = strings(key)
     if "import-path" in table:
         got["import_path"] = tuple(os.path.normpath(os.path.join(root, p)) for p in strings("import-path"))
+    if "approx-error" in table:
+        try:
+            got["approx_error"] = parse_approx_error(table["approx-error"])
+        except ValueError as e:
+            raise bad("approx-error", f"'approx-error': {e}") from None
     if "per-file-ignores" in table:
         pfi = table["per-file-ignores"]
         if not isinstance(pfi, dict):

@@ -33,6 +33,7 @@ class ContextOptions:
     environment: Optional[str] = None           # uniform:R,G,B, sky:..., image:FILE
     time: Optional[float] = None                # the value of animation fragments
     alternative: Optional[str] = None           # "a" or "b" for every alternative
+    approx_error: Optional[float] = None        # target error of built-ins lowered to ramps (None: configured)
 
     def files(self) -> list:
         """Every file these options read (to refuse one as an output)."""
@@ -77,12 +78,13 @@ def _scene(options: ContextOptions):
 
 
 def load_material(source, material: Optional[str], input_format: Optional[str], scene, verb: str, diags: list,
-                  imports: Optional[list] = None):
+                  imports: Optional[list] = None, approx_error: Optional[float] = None):
     """Compile ``source`` and pick its one material (or ``material``); the
     compile's diagnostics go into ``diags`` (and the files its imports read
     into ``imports``); None when the source has errors.
     MatcError E901 when there is no material, or several and none chosen."""
-    res = compile_paths([source], kind=input_format, materials=[material] if material else None, scene=scene)
+    res = compile_paths([source], kind=input_format, materials=[material] if material else None, scene=scene,
+                        approx_error=approx_error)
     diags.extend(res.diagnostics)
     if imports is not None:
         imports.extend(res.imports)
@@ -200,7 +202,8 @@ def prepare_bake(source, out: Optional[str] = None, *, settings=None, material: 
             # the options override the scene, also for the paths compile takes
             sc = dataclasses.replace(sc, alternative=options.alternative, alternatives={})
         imported: list = []
-        mat = load_material(source, material, input_format, sc, "bake", got.diagnostics, imported)
+        mat = load_material(source, material, input_format, sc, "bake", got.diagnostics, imported,
+                            options.approx_error)
         got.imports = tuple(imported)
         if mat is None:
             return got, None
