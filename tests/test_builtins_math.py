@@ -287,3 +287,38 @@ def test_stepped_functions_are_exact(lo, width, y):
         curve = approximate._curve(func, k)
         xs = np.concatenate([np.linspace(lo, hi, 5001), [x for part in low.chain for x, _ in part]])
         assert np.max(np.abs(fit.chain_value(low.chain, xs) - curve.f(xs))) <= 1e-12 * max(1.0, abs(hi), abs(lo))
+
+
+# --------------------------------------------------------------------------- every stage
+
+
+def test_remap_without_an_offset_is_one_matrix():
+    m, _ = material(body("remap(u, 0, 1, 0, 8)"))
+    assert counts(m) == {"Geometry": 2, "Matrix": 1}
+
+
+def test_lsp_hover_shows_the_lowering_from_the_table():
+    from matc.frontend.builtins import BUILTINS
+    from matc.lsp.features import builtin_markdown, kind_words
+    for name in ("sin", "min", "smoothstep", "remap"):
+        text = builtin_markdown(BUILTINS[name])
+        assert BUILTINS[name].summary in text
+    assert "constant" in kind_words(BUILTINS["min"].params[1])
+
+
+def test_the_pygments_lexer_knows_the_new_names():
+    from pygments.token import Name
+    from matc.editors.pygments_lexer import MatcLexer
+    toks = list(MatcLexer().get_tokens("x = smoothstep(0, 1, fract(u))\n"))
+    assert (Name.Builtin, "smoothstep") in toks and (Name.Builtin, "fract") in toks
+
+
+def test_import_of_lowered_fragments_gives_valid_source():
+    from matc.backends.decompile import decompile
+    m, _ = material(body("fract(remap(uv, 0, 1, 0, 8)) + sin(uv * 6) + min(uv, u) + abs(uv - 0.5)"))
+    src = decompile([m])
+    src = src.text
+    again = lowered(src)
+    assert not [d for d in again.diagnostics if d.level >= 2], again.diagnostics
+    xs = np.random.default_rng(2).random(500)
+    assert np.array_equal(at(again.materials[0], xs, 1 - xs), at(m, xs, 1 - xs))

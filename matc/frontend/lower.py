@@ -550,6 +550,8 @@ class MaterialLowering:
         if func == "remap":
             scale, offset = _remap_affine(v["from_low"], v["from_high"], v["to_low"], v["to_high"])
             scaled = bld.add(ir.Matrix(_diagonal(scale), v["x"], span=sp))
+            if offset == (0.0, 0.0, 0.0):
+                return scaled
             shift = bld.add(ir.Color(*offset, span=sp))
             return bld.add(ir.Blender(BT.ADD, scaled, shift, None, span=sp))
         if func == "pow" and v["exponent"] in (1.0, 2.0, 3.0, 4.0):

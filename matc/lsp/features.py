@@ -93,7 +93,8 @@ def location(span: Span, here: str, lines: Lines) -> T.Location:
 
 _KIND_WORDS = {"frag": "any expression (a fragment link)", "const": "a constant colour",
                "num": "a constant number", "str": "a string", "node": "a node id, or none",
-               "bool": "true or false", "list16": "a list of 16 constant numbers, row-major"}
+               "bool": "true or false", "list16": "a list of 16 constant numbers, row-major",
+               "sig": "any expression; a constant one makes a cheaper fragment"}
 
 
 def _ranges() -> dict:
