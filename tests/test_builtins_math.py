@@ -99,7 +99,7 @@ def test_remap_is_per_channel_and_one_matrix():
 def test_step_is_exact_at_and_beside_the_edge():
     m, diags = material(body("step(0.5, u)"))
     ramps = [f for f in m.fragments.values() if isinstance(f, Ramp)]
-    assert len(ramps) == 1 and len(ramps[0].points) == 2
+    assert len(ramps) == 1 and len(ramps[0].points) == 3
     edge = np.array([np.nextafter(0.5, 0), 0.5, np.nextafter(0.5, 1), 0.0, 1.0])
     assert at(m, edge)[:, 0].tolist() == [0.0, 1.0, 1.0, 0.0, 1.0]
     assert not reported(diags)
@@ -322,3 +322,63 @@ def test_import_of_lowered_fragments_gives_valid_source():
     assert not [d for d in again.diagnostics if d.level >= 2], again.diagnostics
     xs = np.random.default_rng(2).random(500)
     assert np.array_equal(at(again.materials[0], xs, 1 - xs), at(m, xs, 1 - xs))
+
+
+def test_step_and_fract_hold_at_the_edge_in_float32():
+    m, _ = material(body("step(0.5, u) + fract(u * 100) * 0"))
+    u = np.array([0.5, np.nextafter(np.float32(0.5), np.float32(0)), 0.75], np.float32)
+    got = evaluate(m, points={"u": u, "v": u}, dtype=np.float32)
+    assert got[:, 0].tolist() == [1.0, 0.0, 1.0]
+
+
+def test_chains_never_cut_between_the_two_floats_of_a_step():
+    low = approximate.fit_channel("fract", (), 0.0, 60.0, approximate.DEFAULT_APPROX_ERROR)
+    assert len(low.chain) > 1
+    for part in low.chain:
+        first, second = part[0][0], part[1][0]
+        assert np.nextafter(first, math.inf) != second or first == 0.0
+
+
+def test_a_scene_declared_layer_range_bounds_the_argument(tmp_path):
+    import json
+    from matc.compiler import compile_paths
+    src = tmp_path / "d.mat"
+    src.write_text('material d {\n    t = geometry("temp", "temp", "temp")\n    output color(sin(t))\n}\n')
+    scene = tmp_path / "s.json"
+    scene.write_text(json.dumps({"version": 1, "layers": {"temp": {"range": [0, 3]}}}))
+    assert [d.code for d in compile_paths([str(src)]).diagnostics] == ["E120"]
+    res = compile_paths([str(src)], scene=str(scene))
+    assert res.program is not None and [d.code for d in res.diagnostics] == ["N121"]
+    assert "[0, 3]" in res.diagnostics[0].message
+
+
+def test_the_configured_target_error_is_used(tmp_path):
+    from matc.compiler import compile_paths
+    (tmp_path / "matc.toml").write_text('approx-error = "1/64"\n')
+    src = tmp_path / "a.mat"
+    src.write_text(body("sin(u * 6)"))
+    def note(**kw):
+        return next(d.message for d in compile_paths([str(src)], **kw).diagnostics if d.code == "N121")
+    assert "target 0.015625" in note()
+    assert "target 0.001" in note(approx_error=0.001)
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(func=st.sampled_from(["sin", "cos", "sqrt", "pow"]), lo=st.floats(-6, 6), width=st.floats(0.01, 12),
+       target_exp=st.sampled_from([6, 10, 14]), grey=st.booleans())
+def test_compiled_materials_stay_within_the_noted_error(func, lo, width, target_exp, grey):
+    if func in ("sqrt", "pow"):
+        lo = abs(lo)
+    hi = lo + width
+    arg = f"remap({'u' if grey else 'uv'}, 0, 1, {lo!r}, {hi!r})"
+    call = f"pow({arg}, 1.7)" if func == "pow" else f"{func}({arg})"
+    m, diags = material(body(call), approx_error=2.0 ** -target_exp)
+    errs = reported(diags)
+    assert len(errs) == 1 and errs[0] <= 2.0 ** -target_exp * (1 + 1e-3)
+    x_of = material(body(arg))[0]
+    exact = {"sin": np.sin, "cos": np.cos, "sqrt": np.sqrt, "pow": lambda x: np.power(x, 1.7)}[func]
+    xs = at(x_of, U, 1 - U)
+    got = at(m, U, 1 - U)
+    channels = (0,) if grey else (0, 1)
+    for c in channels:
+        assert np.max(np.abs(got[:, c] - exact(xs[:, c]))) <= errs[0]

@@ -160,8 +160,10 @@ def fit_channel(func: str, k: tuple, lo: float, hi: float, target: float) -> Low
     raises ValueError (with the reason) where it cannot be done."""
     curve = _curve(func, k)
     if func == "step":
+        # The point before keeps float32 right at the edge: there the two
+        # floats are one, and a ramp's first point would win.
         e = k[0]
-        return Lowered(((( fit._prev(e), 0.0), (e, 1.0)),), 0.0, lo, hi)
+        return Lowered((((e - max(1.0, abs(e)), 0.0), (fit._prev(e), 0.0), (e, 1.0)),), 0.0, lo, hi)
     if func == "smoothstep":
         e0, e1 = k
         pts = ((e0, 0.0), (e1, 1.0)) if e0 < e1 else ((e1, 1.0), (e0, 0.0))
@@ -181,12 +183,12 @@ def fit_channel(func: str, k: tuple, lo: float, hi: float, target: float) -> Low
     tolerance = target * fit.AIM
     for _ in range(4):
         points = fit.fit(curve, lo, hi, tolerance)
-        if fit.ramps_needed(len(points)) > MAX_RAMPS_PER_CALL:
+        chain = fit.chain_points(points)
+        if len(chain) > MAX_RAMPS_PER_CALL:
             raise ValueError(f"over its argument's range [{_num(lo)}, {_num(hi)}] it needs more than "
                              f"{MAX_RAMPS_PER_CALL} ramps of {ir.RAMP_MAX_POINTS} points for an error of "
                              f"{_num(target)}; narrow it with clamp(x, lo, hi) or allow more error "
                              "(--approx-error)")
-        chain = fit.chain_points(points)
         error = fit.chain_error(curve, chain) + _rounding(points)
         if func not in APPROXIMATED or error <= target:
             return Lowered(chain, error if func in APPROXIMATED else 0.0, lo, hi)

@@ -115,7 +115,7 @@ BUILTINS: dict[str, Builtin] = {b.name: b for b in (
             "x taken linearly from [from_low, from_high] to [to_low, to_high], not clamped: "
             "a matrix, a colour and a blender (exact)"),
     Builtin("step", (Param("edge", "const"), Param("x", "frag")),
-            "0 where x < edge, else 1, per channel: a two-point ramp per channel (exact)"),
+            "0 where x < edge, else 1, per channel: a three-point ramp per channel (exact)"),
     Builtin("smoothstep", (Param("edge0", "const"), Param("edge1", "const"), Param("x", "frag")),
             "GLSL's smoothstep, per channel: a two-point smooth ramp per channel (exact)"),
     Builtin("floor", (Param("x", "frag"),),

@@ -8,9 +8,9 @@ two consecutive floats, ``prev(d)`` and ``d``, so no input falls between).
 
 ``fit`` picks breakpoints greedily: each segment is as long as it can be
 with its error bound within the tolerance.  ``chain_points`` cuts the
-breakpoints into ramps of at most RAMP_MAX_POINTS that are summed: ramp k
-covers breakpoints 45k .. 45k+45 and holds their values less the value at
-its first breakpoint, so outside its span it adds 0 below and its whole rise
+breakpoints into ramps of at most RAMP_MAX_POINTS that are summed: each
+ramp starts at the breakpoint the one before ends at and holds the values
+less the value at its first breakpoint, so outside its span it adds 0 below and its whole rise
 above, and the sum is the one piecewise-linear function.  ``error_bound``
 measures a realised approximation against the curve: the largest sampled
 error plus, per sample interval, what a function of bounded curvature can
@@ -216,20 +216,27 @@ def fit(curve: Curve, lo: float, hi: float, tolerance: float) -> tuple:
 
 
 def chain_points(points: tuple) -> tuple:
-    """``points`` cut into summed ramps of at most RAMP_MAX_POINTS (see the module's doc)."""
-    span = RAMP_MAX_POINTS - 1
+    """``points`` cut into summed ramps of at most RAMP_MAX_POINTS (see the
+    module's doc).  A cut never falls inside a jump: in float32 (GLSL, a half
+    or float bake) the jump's two floats are one, and a ramp's end clamps."""
     if len(points) <= RAMP_MAX_POINTS:
         return (points,)
     out = []
-    for k in range(0, len(points) - 1, span):
-        part = points[k:k + RAMP_MAX_POINTS]
-        base = part[0][1] if k else 0.0
+    start = 0
+    while start < len(points) - 1:
+        end = min(start + RAMP_MAX_POINTS - 1, len(points) - 1)
+        if end < len(points) - 1 and _next(points[end][0]) == points[end + 1][0]:
+            end -= 1
+        part = points[start:end + 1]
+        base = part[0][1] if start else 0.0
         out.append(tuple((x, y - base) for x, y in part))
+        start = end
     return tuple(out)
 
 
 def ramps_needed(point_count: int) -> int:
-    return max(1, math.ceil((point_count - 1) / (RAMP_MAX_POINTS - 1)))
+    """Ramps for ``point_count`` breakpoints (one more where cuts dodge jumps)."""
+    return max(1, math.ceil((point_count - 1) / (RAMP_MAX_POINTS - 2)))
 
 
 def chain_value(chain: tuple, x: np.ndarray) -> np.ndarray:
