@@ -148,17 +148,22 @@ def _samples(a: float, b: float, singular: bool) -> np.ndarray:
     return s
 
 
-def error_bound(curve: Curve, a: float, b: float, approx: Callable) -> float:
-    """A bound on |f - approx| over [a, b], where ``approx`` is linear there
-    (up to rounding)."""
+def segment_samples(curve: Curve, a: float, b: float) -> np.ndarray:
+    """Where the error over [a, b] is measured."""
     if a == b:
-        return float(abs(curve.f(np.float64(a)) - approx(np.array([a]))[0]))
-    singular = not np.isfinite(curve.curvature(np.float64(a), np.float64(b)))
-    s = _samples(a, b, singular)
-    fs, gs = curve.f(s), approx(s)
+        return np.array([a], dtype=float)
+    return _samples(a, b, not np.isfinite(curve.curvature(np.float64(a), np.float64(b))))
+
+
+def sampled_bound(curve: Curve, s: np.ndarray, gs: np.ndarray) -> float:
+    """A bound on |f - g| over [s[0], s[-1]] from g's values ``gs`` at the
+    samples ``s``, where g is linear there (up to rounding)."""
+    fs = curve.f(s)
     e = np.abs(fs - gs)
     if not np.all(np.isfinite(e)):
         return math.inf
+    if len(s) == 1:
+        return float(e[0])
     lo, hi = s[:-1], s[1:]
     with np.errstate(invalid="ignore"):
         between = (hi - lo) ** 2 / 8.0 * curve.curvature(lo, hi)
@@ -167,6 +172,13 @@ def error_bound(curve: Curve, a: float, b: float, approx: Callable) -> float:
     rise = np.abs(fs[1:] - fs[:-1]) + np.abs(gs[1:] - gs[:-1])
     between = np.where(np.isfinite(between), between, rise)
     return float(np.max(np.maximum(e[:-1], e[1:]) + between))
+
+
+def error_bound(curve: Curve, a: float, b: float, approx: Callable) -> float:
+    """A bound on |f - approx| over [a, b], where ``approx`` is linear there
+    (up to rounding)."""
+    s = segment_samples(curve, a, b)
+    return sampled_bound(curve, s, approx(s))
 
 
 def _chord_error(curve: Curve, a: float, b: float) -> float:
@@ -258,16 +270,12 @@ def chain_value(chain: tuple, x: np.ndarray) -> np.ndarray:
 
 
 def chain_error(curve: Curve, chain: tuple) -> float:
-    """The bound on |f - chain| over the chain's span: per segment between
-    breakpoints (the chain is linear there), the largest of error_bound."""
+    """The bound on |f - chain| over the chain's span: the largest over the
+    segments between breakpoints (the chain is linear there; a jump's two
+    floats have no input between them), the chain evaluated once at all
+    their samples."""
     xs = sorted({p for part in chain for p, _ in part})
-    if len(xs) == 1:
-        return error_bound(curve, xs[0], xs[0], lambda x: chain_value(chain, x))
-    worst = 0.0
-    for a, b in zip(xs[:-1], xs[1:]):
-        if _next(a) == b:   # a jump: no input lies between
-            worst = max(worst, error_bound(curve, a, a, lambda x: chain_value(chain, x)),
-                        error_bound(curve, b, b, lambda x: chain_value(chain, x)))
-            continue
-        worst = max(worst, error_bound(curve, a, b, lambda x: chain_value(chain, x)))
-    return worst
+    segments = [(a, a) if _next(a) == b else (a, b) for a, b in zip(xs[:-1], xs[1:])] + [(xs[-1], xs[-1])]
+    samples = [segment_samples(curve, a, b) for a, b in segments]
+    values = np.split(chain_value(chain, np.concatenate(samples)), np.cumsum([len(s) for s in samples])[:-1])
+    return max(sampled_bound(curve, s, g) for s, g in zip(samples, values))
