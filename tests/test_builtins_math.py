@@ -172,12 +172,12 @@ def test_approximation_is_within_the_reported_error(expr, exact, lo, hi):
 def test_colour_arguments_are_per_channel():
     m, diags = material(body("sin(uv * 3)"))
     ramps = [f for f in m.fragments.values() if isinstance(f, Ramp)]
-    assert {int(r.channel) for r in ramps} == {0, 1, 2}
+    assert {int(r.channel) for r in ramps} == {0, 1}      # blue is 0, and sin(0) adds nothing
     got = at(m, U, 1 - U)
     err = reported(diags)[0]
     assert np.max(np.abs(got[:, 0] - np.sin(U * 3))) <= err
     assert np.max(np.abs(got[:, 1] - np.sin((1 - U) * 3))) <= err
-    assert np.max(np.abs(got[:, 2] - 0.0)) <= err
+    assert np.all(got[:, 2] == 0.0)
 
 
 def test_grey_arguments_need_one_chain():

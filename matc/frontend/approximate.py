@@ -213,79 +213,92 @@ def _channel_spans(rng) -> tuple:
 
 def resolve(frags: dict, pending: list, target: float, range_of: RangeOf,
             skip: set) -> tuple[dict, list]:
-    """Replace every placeholder of ``pending`` (id order) in ``frags`` by its
-    ramps; (the new fragments, the diagnostics: a note per approximation, an
-    error per range that cannot be bounded).  Placeholders in ``skip`` (whose
-    argument failed, or that lie on a cycle) become one-point ramps quietly."""
+    """Replace every placeholder of ``pending`` in ``frags`` by its ramps,
+    dependencies first; (the new fragments, the diagnostics: a note per
+    approximation, an error per range that cannot be bounded).  Placeholders
+    in ``skip`` (whose argument failed, or that lie on a cycle) and those
+    that fail become one-point ramps of NaN, quietly."""
     from matc.ir.graph import CycleError, dependencies_first
 
     frags = dict(frags)
     diags: list = []
     by_id = {p.fid: p for p in pending}
+
+    def reads(i):
+        return [r for r in ir.links(frags[i]) if r in frags]
+
     try:
-        order = dependencies_first(sorted(by_id), lambda i: [r for r in ir.links(frags[i]) if r in frags])
+        order = [i for i in dependencies_first(sorted(by_id), reads) if i in by_id]
     except CycleError:
         order = sorted(by_id)
-    todo = [i for i in order if i in by_id]
-    next_id = max(frags, default=0) + 1
-    for n, fid in enumerate(todo):
-        p = by_id[fid]
-        holder = frags[fid]
-        arg = holder.mapping
-        if fid in skip or arg not in frags:
+    for fid in order:
+        p, holder = by_id[fid], frags[fid]
+        ramps = None
+        if fid not in skip and holder.mapping in frags:
+            ramps = _lower(p, frags, holder.mapping, target, range_of, diags)
+        if ramps is None:
             frags[fid] = _replace(holder, points=(ir.RampPoint(0.0, math.nan, math.nan, math.nan),))
-            continue
-        per_channel = ((0.0, 0.0),) * 3 if p.func in RANGE_FREE else _channel_spans(range_of(frags, arg))
-        sub = dependencies_first([arg], lambda i: [r for r in ir.links(frags[i]) if r in frags])
-        channels = (0,) if arg in grey_fragments(frags, sub) and len(set(p.consts)) == 1 else (0, 1, 2)
-        lowered = {}
-        unbounded = [c for c in channels if not all(map(math.isfinite, per_channel[c]))]
-        if unbounded:
-            diags.append(_unbounded(p, unbounded, per_channel, len(channels) == 1))
-            frags[fid] = _replace(holder, points=(ir.RampPoint(0.0, math.nan, math.nan, math.nan),))
-            continue
-        for c in channels:
-            lo, hi = per_channel[c]
-            try:
-                lowered[c] = fit_channel(p.func, p.consts[c], lo, hi, target)
-            except ValueError as e:
-                diags.append(diag("E120", f"{p.func}() cannot be lowered to ramps: {e}", p.span))
-                break
-        if len(lowered) != len(channels):
-            frags[fid] = _replace(holder, points=(ir.RampPoint(0.0, math.nan, math.nan, math.nan),))
-            continue
-        kind = RampType.SMOOTH if p.func == "smoothstep" else RampType.LINEAR
-        ramps = []
-        for c, low in lowered.items():
-            for part in low.chain:
-                pts = tuple(ir.RampPoint(x, *((y, y, y) if len(channels) == 1 else
-                                              tuple(y if k == c else 0.0 for k in range(3))))
-                            for x, y in part)
-                ramps.append(ir.Ramp(kind, RampChannel(c), arg, pts, span=p.span))
-        root = ramps[0]
-        ids = []
-        for r in ramps[1:]:
-            frags[next_id] = r
-            ids.append(next_id)
-            next_id += 1
-        # the placeholder's id holds the last fragment, so what links to it needs no change
-        if ids:
-            frags[next_id] = root
+        else:
+            _sum_into(frags, fid, ramps, holder.name, p.span)
+    return frags, diags
+
+
+def _lower(p: Pending, frags: dict, arg: int, target: float, range_of: RangeOf, diags: list):
+    """The ramps (reading ``arg``) that ``p`` lowers to; None after an error (in ``diags``)."""
+    from matc.ir.graph import dependencies_first
+    if p.func in RANGE_FREE:
+        per_channel, zero = ((0.0, 0.0),) * 3, (False,) * 3
+    else:
+        rng = range_of(frags, arg)
+        per_channel = _channel_spans(rng)
+        # a channel that is a constant where the function is 0 adds nothing (unless it may be NaN)
+        zero = tuple(lo == hi and not iv.may_nan and exact_value(p.func, (k,) * 3, (lo,) * 3)[0] == 0.0
+                     for (lo, hi), iv, k in zip(per_channel, rng.channels, p.consts))
+    sub = dependencies_first([arg], lambda i: [r for r in ir.links(frags[i]) if r in frags])
+    grey = arg in grey_fragments(frags, sub) and len(set(p.consts)) == 1
+    channels = (0,) if grey else tuple(c for c in range(3) if not zero[c]) or (0,)
+    unbounded = [c for c in channels if not all(map(math.isfinite, per_channel[c]))]
+    if unbounded:
+        diags.append(_unbounded(p, unbounded, per_channel, grey))
+        return None
+    lowered = {}
+    for c in channels:
+        try:
+            lowered[c] = fit_channel(p.func, p.consts[c], *per_channel[c], target)
+        except ValueError as e:
+            diags.append(diag("E120", f"{p.func}() cannot be lowered to ramps: {e}", p.span))
+            return None
+    kind = RampType.SMOOTH if p.func == "smoothstep" else RampType.LINEAR
+    ramps = [ir.Ramp(kind, RampChannel(c), arg,
+                     tuple(ir.RampPoint(x, *((y, y, y) if grey else tuple(y if k == c else 0.0 for k in range(3))))
+                           for x, y in part), span=p.span)
+             for c, low in lowered.items() for part in low.chain]
+    if p.func in APPROXIMATED and any(low.low != low.high for low in lowered.values()):
+        diags.append(_note(p, lowered, len(ramps), target, grey))
+    return ramps
+
+
+def _sum_into(frags: dict, fid: int, ramps: list, name, span) -> None:
+    """``ramps`` summed by add blenders, the sum at ``fid`` (what links to
+    the placeholder needs no change), the rest at new ids."""
+    next_id = max(frags) + 1
+    if len(ramps) == 1:
+        frags[fid] = _replace(ramps[0], name=name)
+        return
+    acc = next_id
+    frags[acc] = ramps[0]
+    next_id += 1
+    for k, r in enumerate(ramps[1:]):
+        frags[next_id] = r
+        last = k == len(ramps) - 2
+        blend = ir.Blender(BlendType.ADD, acc, next_id, None, span=span, name=name if last else None)
+        next_id += 1
+        if last:
+            frags[fid] = blend
+        else:
+            frags[next_id] = blend
             acc = next_id
             next_id += 1
-            for k, i in enumerate(ids):
-                blend = ir.Blender(BlendType.ADD, acc, i, None, span=p.span, name=holder.name if k == len(ids) - 1 else None)
-                if k == len(ids) - 1:
-                    frags[fid] = blend
-                else:
-                    frags[next_id] = blend
-                    acc = next_id
-                    next_id += 1
-        else:
-            frags[fid] = _replace(root, name=holder.name)
-        if p.func in APPROXIMATED and any(low.low != low.high for low in lowered.values()):
-            diags.append(_note(p, lowered, len(ramps), target))
-    return frags, diags
 
 
 def _replace(f, **kw):
@@ -293,9 +306,9 @@ def _replace(f, **kw):
     return dataclasses.replace(f, **kw)
 
 
-def _note(p: Pending, lowered: dict, ramps: int, target: float):
+def _note(p: Pending, lowered: dict, ramps: int, target: float, grey: bool):
     error = max(low.error for low in lowered.values())
-    spans = "; ".join(f"{'rgb'[c] if len(lowered) > 1 else 'x'} in [{_num(low.low)}, {_num(low.high)}]"
+    spans = "; ".join(f"{'x' if grey else ('red', 'green', 'blue')[c]} in [{_num(low.low)}, {_num(low.high)}]"
                       for c, low in lowered.items())
     points = sum(len(part) for low in lowered.values() for part in low.chain)
     return diag("N121", f"{p.func}() is approximated by {ramps} ramp{'s' if ramps != 1 else ''} "
