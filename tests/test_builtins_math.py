@@ -270,7 +270,7 @@ def test_lowered_ramps_stay_within_the_reported_error(func, lo, width, p, target
         raise
     assert low.error <= target
     assert all(len(part) <= ir.RAMP_MAX_POINTS for part in low.chain)
-    curve = approximate._curve(func, k)
+    curve = fit.curve_for(func, k)
     breaks = np.array([x for part in low.chain for x, _ in part])
     xs = np.concatenate([np.linspace(lo, hi, 20001), np.random.default_rng(seed).uniform(lo, hi, 5000),
                          breaks, lo + (hi - lo) * 2.0 ** -np.arange(1, 50)])
@@ -284,7 +284,7 @@ def test_stepped_functions_are_exact(lo, width, y):
     hi = lo + width
     for func, k in (("fract", ()), ("floor", ()), ("mod", (y,))):
         low = approximate.fit_channel(func, k, lo, hi, approximate.DEFAULT_APPROX_ERROR)
-        curve = approximate._curve(func, k)
+        curve = fit.curve_for(func, k)
         xs = np.concatenate([np.linspace(lo, hi, 5001), [x for part in low.chain for x, _ in part]])
         assert np.max(np.abs(fit.chain_value(low.chain, xs) - curve.f(xs))) <= 1e-12 * max(1.0, abs(hi), abs(lo))
 

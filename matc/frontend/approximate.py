@@ -18,13 +18,11 @@ summed (adding zeros is exact), so colour arguments work per channel as in GLSL.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 from typing import Callable, Mapping, Optional
 
-import numpy as np
-
 from matc.diagnostics import diag
-from matc.frontend import fit
 from matc.ir import fragments as ir
 from matc.ir.fragments import BlendType, RampChannel, RampType, Span, fragment_key
 
@@ -75,32 +73,10 @@ RangeOf = Callable[[Mapping[int, ir.Fragment], int], object]
 
 def exact_value(func: str, consts: tuple, x: tuple) -> tuple:
     """The call's value at a constant argument (float64, per channel)."""
+    import numpy as np
+    from matc.frontend.fit import curve_for
     with np.errstate(all="ignore"):
-        return tuple(float(_curve(func, consts[c]).f(np.float64(x[c]))) for c in range(3))
-
-
-def _curve(func: str, k: tuple) -> fit.Curve:
-    if func == "sin":
-        return fit.sin_curve()
-    if func == "cos":
-        return fit.cos_curve()
-    if func == "pow":
-        return fit.pow_curve(k[0])
-    if func == "sqrt":
-        return fit.pow_curve(0.5)
-    if func == "floor":
-        return fit.floor_curve()
-    if func == "fract":
-        return fit.fract_curve()
-    if func == "mod":
-        return fit.mod_curve(k[0])
-    if func == "step":
-        return fit.step_curve(k[0])
-    if func == "smoothstep":
-        e0, e1 = k
-        t = lambda x: np.clip((x - e0) / (e1 - e0), 0.0, 1.0)     # noqa: E731
-        return fit.Curve(lambda x: t(x) * t(x) * (3.0 - 2.0 * t(x)), fit._one)
-    raise AssertionError(func)
+        return tuple(float(curve_for(func, consts[c]).f(np.float64(x[c]))) for c in range(3))
 
 
 # --------------------------------------------------------------------------- grey
@@ -157,13 +133,16 @@ class Lowered:
 
 def fit_channel(func: str, k: tuple, lo: float, hi: float, target: float) -> Lowered:
     """The ramps for one channel over [lo, hi] with error within ``target``;
-    raises ValueError (with the reason) where it cannot be done."""
-    curve = _curve(func, k)
+    raises ValueError (with the reason) where it cannot be done.  (numpy
+    is loaded here, not with the module: lint without these calls needs none.)"""
+    import numpy as np
+    from matc.frontend import fit
+    curve = fit.curve_for(func, k)
     if func == "step":
         # The point before keeps float32 right at the edge: there the two
         # floats are one, and a ramp's first point would win.
         e = k[0]
-        return Lowered((((e - max(1.0, abs(e)), 0.0), (fit._prev(e), 0.0), (e, 1.0)),), 0.0, lo, hi)
+        return Lowered((((e - max(1.0, abs(e)), 0.0), (math.nextafter(e, -math.inf), 0.0), (e, 1.0)),), 0.0, lo, hi)
     if func == "smoothstep":
         e0, e1 = k
         pts = ((e0, 0.0), (e1, 1.0)) if e0 < e1 else ((e1, 1.0), (e0, 0.0))
@@ -198,7 +177,8 @@ def fit_channel(func: str, k: tuple, lo: float, hi: float, target: float) -> Low
 
 def _rounding(points) -> float:
     """What rounding in the ramps and adds can add between the samples."""
-    return 8.0 * np.finfo(float).eps * max((abs(y) for _, y in points), default=0.0) * fit.ramps_needed(len(points))
+    from matc.frontend.fit import ramps_needed
+    return 8.0 * sys.float_info.epsilon * max((abs(y) for _, y in points), default=0.0) * ramps_needed(len(points))
 
 
 def _num(x: float) -> str:

@@ -137,6 +137,31 @@ def step_curve(edge: float) -> Curve:
                  lambda lo, hi: (_prev(edge),) if lo < edge <= hi else (), count)
 
 
+def curve_for(func: str, k: tuple) -> Curve:
+    """The exact function of a built-in lowered to ramps, with its constants ``k``."""
+    if func == "sin":
+        return sin_curve()
+    if func == "cos":
+        return cos_curve()
+    if func == "pow":
+        return pow_curve(k[0])
+    if func == "sqrt":
+        return pow_curve(0.5)
+    if func == "floor":
+        return floor_curve()
+    if func == "fract":
+        return fract_curve()
+    if func == "mod":
+        return mod_curve(k[0])
+    if func == "step":
+        return step_curve(k[0])
+    if func == "smoothstep":
+        e0, e1 = k
+        t = lambda x: np.clip((x - e0) / (e1 - e0), 0.0, 1.0)     # noqa: E731
+        return Curve(lambda x: t(x) * t(x) * (3.0 - 2.0 * t(x)), _one)
+    raise AssertionError(func)
+
+
 # --------------------------------------------------------------------------- error
 
 
