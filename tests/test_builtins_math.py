@@ -382,3 +382,10 @@ def test_compiled_materials_stay_within_the_noted_error(func, lo, width, target_
     channels = (0,) if grey else (0, 1)
     for c in channels:
         assert np.max(np.abs(got[:, c] - exact(xs[:, c]))) <= errs[0]
+
+
+def test_ramps_past_the_fragment_limit_are_e209():
+    ramps = len(approximate.fit_channel("sin", (), 0.0, 70.0, approximate.DEFAULT_APPROX_ERROR).chain)
+    calls = ir.MAX_FRAGMENTS // (2 * ramps - 1) + 1        # each: its ramps and the blenders adding them
+    got = lowered(body(" + ".join(["sin(u * 70)"] * calls)))
+    assert [d.code for d in got.diagnostics if d.level >= 2] == ["E209"] and not got.materials

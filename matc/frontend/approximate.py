@@ -17,6 +17,7 @@ summed (adding zeros is exact), so colour arguments work per channel as in GLSL.
 """
 from __future__ import annotations
 
+import functools
 import math
 import sys
 from dataclasses import dataclass
@@ -131,9 +132,11 @@ class Lowered:
     high: float
 
 
+@functools.lru_cache(maxsize=1024)
 def fit_channel(func: str, k: tuple, lo: float, hi: float, target: float) -> Lowered:
     """The ramps for one channel over [lo, hi] with error within ``target``;
-    raises ValueError (with the reason) where it cannot be done.  (numpy
+    raises ValueError (with the reason) where it cannot be done.  Remembered:
+    a function called on many equal ranges is fitted once.  (numpy
     is loaded here, not with the module: lint without these calls needs none.)"""
     import numpy as np
     from matc.frontend import fit
@@ -211,6 +214,7 @@ def resolve(frags: dict, pending: list, target: float, range_of: RangeOf,
         order = [i for i in dependencies_first(sorted(by_id), reads) if i in by_id]
     except CycleError:
         order = sorted(by_id)
+    next_id = max(frags, default=0) + 1
     for fid in order:
         p, holder = by_id[fid], frags[fid]
         ramps = None
@@ -219,22 +223,22 @@ def resolve(frags: dict, pending: list, target: float, range_of: RangeOf,
         if ramps is None:
             frags[fid] = _replace(holder, points=(ir.RampPoint(0.0, math.nan, math.nan, math.nan),))
         else:
-            _sum_into(frags, fid, ramps, holder.name, p.span)
+            next_id = _sum_into(frags, fid, ramps, holder.name, p.span, next_id)
     return frags, diags
 
 
 def _lower(p: Pending, frags: dict, arg: int, target: float, range_of: RangeOf, diags: list):
     """The ramps (reading ``arg``) that ``p`` lowers to; None after an error (in ``diags``)."""
     from matc.ir.graph import dependencies_first
+    sub = dependencies_first([arg], lambda i: [r for r in ir.links(frags[i]) if r in frags])
     if p.func in RANGE_FREE:
         per_channel, zero = ((0.0, 0.0),) * 3, (False,) * 3
     else:
-        rng = range_of(frags, arg)
+        rng = range_of({i: frags[i] for i in sub}, arg)      # what arg reads: the graph may be large
         per_channel = _channel_spans(rng)
         # a channel that is a constant where the function is 0 adds nothing (unless it may be NaN)
         zero = tuple(lo == hi and not iv.may_nan and exact_value(p.func, (k,) * 3, (lo,) * 3)[0] == 0.0
                      for (lo, hi), iv, k in zip(per_channel, rng.channels, p.consts))
-    sub = dependencies_first([arg], lambda i: [r for r in ir.links(frags[i]) if r in frags])
     grey = arg in grey_fragments(frags, sub) and len(set(p.consts)) == 1
     channels = (0,) if grey else tuple(c for c in range(3) if not zero[c]) or (0,)
     unbounded = [c for c in channels if not all(map(math.isfinite, per_channel[c]))]
@@ -258,13 +262,13 @@ def _lower(p: Pending, frags: dict, arg: int, target: float, range_of: RangeOf, 
     return ramps
 
 
-def _sum_into(frags: dict, fid: int, ramps: list, name, span) -> None:
+def _sum_into(frags: dict, fid: int, ramps: list, name, span, next_id: int) -> int:
     """``ramps`` summed by add blenders, the sum at ``fid`` (what links to
-    the placeholder needs no change), the rest at new ids."""
-    next_id = max(frags) + 1
+    the placeholder needs no change), the rest at new ids from ``next_id``;
+    the next id still free."""
     if len(ramps) == 1:
         frags[fid] = _replace(ramps[0], name=name)
-        return
+        return next_id
     acc = next_id
     frags[acc] = ramps[0]
     next_id += 1
@@ -279,6 +283,7 @@ def _sum_into(frags: dict, fid: int, ramps: list, name, span) -> None:
             frags[next_id] = blend
             acc = next_id
             next_id += 1
+    return next_id
 
 
 def _replace(f, **kw):

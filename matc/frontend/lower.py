@@ -152,6 +152,11 @@ class MaterialLowering:
         frags = self.resolve()
         if self.pending:
             frags = self.approximate(frags)
+            if len(frags) > ir.MAX_FRAGMENTS:
+                self.error("E209", f"material '{self.decl.name}' needs {len(frags)} fragments once its built-ins "
+                                   f"are lowered to ramps, more than the {ir.MAX_FRAGMENTS} 16-bit fragment ids can "
+                                   "number (a larger --approx-error needs fewer ramps)", self.decl.span)
+                return None
         # A binding the parser made of a placeholder alone is no binding of the author's.
         bindings = tuple(ir.Binding(n, self.root_of(n), b.name_span, self.uses[n])
                          for n, b in self.bindings.items()
