@@ -17,13 +17,18 @@ rounding is monotone, so ``fl(a + b)`` for ``a`` in [a0, a1] lies in
 corners.  IEEE special values are tracked: ``inf - inf``, ``0 * inf``, ``0 /
 0`` and ``inf / inf`` set ``may_nan``; a divisor whose interval holds 0 gives
 both infinities (the sign of a zero is not tracked).  A float32 evaluation
-rounds differently (to within a few float32 ulps of these bounds).
+(the bake's and the GPU's) overflows and underflows far sooner: every value's
+ends are widened for that (:func:`float32_safe`), so its infinities and NaN
+are within the bounds too; elsewhere it rounds to within a few float32 ulps
+of them.
 
-Interval arithmetic forgets that two operands are one value, so three
+Interval arithmetic forgets that two operands are one value, so four
 identities are tracked by object identity, each sound for every point: ``x *
-x`` is never negative; ``x - floor(x)`` is in [0, 1]; and ``A * (1 - t) + B
-* t`` with ``t`` in [0, 1] (a fade, a ramp segment, a bilinear look-up) lies
-in the hull of A and B, widened by its rounding error (:func:`convex_hull`).
+x`` is never negative; ``x - floor(x)`` is in [0, 1]; ``A * (1 - t) + B *
+t`` with ``t`` in [0, 1] (a fade, a ramp segment, a bilinear look-up) lies
+in the hull of A and B, widened by its rounding error (:func:`convex_hull`);
+and the dot product of two unit vectors (the surface's normal, eye and view,
+a directional light's direction) lies in [-1, 1] (:data:`UNIT_DOT`).
 
 Scene primitives (the surface, layers, lights, environment, bitmaps, noise,
 animation) come from a :class:`Scene` that the caller supplies
@@ -33,7 +38,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Optional, Sequence
+import operator
+from typing import Callable, NamedTuple, Optional, Sequence
 
 from matc.semantics.xp import ScalarMath
 
@@ -44,12 +50,13 @@ _TINY = 2.0 ** -1070            # more than the underflow error of a few operati
 
 # --------------------------------------------------------------------------- intervals
 
-@dataclass(frozen=True)
-class Interval:
+class Interval(NamedTuple):
     """The values one channel can take: every non-NaN value lies in [lo, hi]
     (the ends may be -inf and +inf), and NaN is possible where ``may_nan``.
     ``lo > hi`` is the empty interval: no number at all (then only NaN, or
-    nothing).  -0.0 and +0.0 are not told apart."""
+    nothing).  -0.0 and +0.0 are not told apart.  (Immutable; a named tuple
+    rather than a dataclass because the analysis makes millions of them, and
+    a frozen dataclass costs ten times as much to make.)"""
     lo: float = -INF
     hi: float = INF
     may_nan: bool = False
@@ -94,13 +101,48 @@ class Interval:
         return Interval(max(self.lo, other.lo), min(self.hi, other.hi), self.may_nan and other.may_nan)
 
     def __str__(self) -> str:
+        """``[0, 1]``, ``0.5`` for one value, ``[0, inf] or nan``, ``nan``
+        (only NaN); six significant digits, -0 as 0."""
         if self.empty:
             return "nan" if self.may_nan else "[]"
-        body = f"{self.lo:g}" if self.lo == self.hi else f"[{self.lo:g}, {self.hi:g}]"
+        body = _number(self.lo) if self.lo == self.hi else f"[{_number(self.lo)}, {_number(self.hi)}]"
         return body + (" or nan" if self.may_nan else "")
 
 
+def _number(x: float) -> str:
+    return f"{x + 0.0:g}"            # + 0.0: -0.0 prints as 0
+
+
+#: Magnitudes past which float32 may overflow to an infinity, and below which
+#: it may underflow to 0 (its largest finite value is 3.4e38, its smallest
+#: normal 1.2e-38; rounding differences stay far inside these margins).
+FLOAT32_BIG = 1e38
+FLOAT32_TINY = 1e-36
+
+
+def float32_safe(a: Interval) -> Interval:
+    """``a`` widened so that float32's overflow and underflow stay inside it:
+    an end past FLOAT32_BIG becomes an infinity, a non-zero end below
+    FLOAT32_TINY becomes 0.  So the inf and NaN that only a float32 evaluation
+    reaches (1e30 * 1e30 - 1e60) are flagged too."""
+    lo, hi = a.lo, a.hi
+    if lo > hi:
+        return a
+    if hi > FLOAT32_BIG:
+        hi = INF
+    if lo < -FLOAT32_BIG:
+        lo = -INF
+    if 0.0 < lo < FLOAT32_TINY:
+        lo = 0.0
+    if -FLOAT32_TINY < hi < 0.0:
+        hi = 0.0
+    return a if (lo, hi) == (a.lo, a.hi) else Interval(lo, hi, a.may_nan)
+
+
 EVERYTHING = Interval(-INF, INF, True)
+#: Where the dot product of two unit vectors lies once rounded: unit vectors
+#: in float32 and three products and two sums stay far inside the margin.
+UNIT_DOT = Interval(-1.0 - 1e-6, 1.0 + 1e-6)
 NAN_ONLY = Interval(INF, -INF, True)
 UNIT = Interval(0.0, 1.0)
 
@@ -126,11 +168,11 @@ def _corners(op: Callable, a: Interval, b: Interval, nan: bool = False, also: tu
 
 
 def add(a: Interval, b: Interval) -> Interval:
-    return _corners(lambda x, y: x + y, a, b)
+    return _corners(operator.add, a, b)
 
 
 def sub(a: Interval, b: Interval) -> Interval:
-    return _corners(lambda x, y: x - y, a, b)
+    return _corners(operator.sub, a, b)
 
 
 def mul(a: Interval, b: Interval) -> Interval:
@@ -138,7 +180,7 @@ def mul(a: Interval, b: Interval) -> Interval:
     zero_inf = (a.contains(0.0) and _has_inf(b)) or (b.contains(0.0) and _has_inf(a))
     # around a 0 * inf corner, 0 times the finite values of the other side is 0
     finite_zero = (a.contains(0.0) and _has_finite(b)) or (b.contains(0.0) and _has_finite(a))
-    return _corners(lambda x, y: x * y, a, b, zero_inf, (0.0,) if zero_inf and finite_zero else ())
+    return _corners(operator.mul, a, b, zero_inf, (0.0,) if zero_inf and finite_zero else ())
 
 
 def square(a: Interval) -> Interval:
@@ -249,10 +291,12 @@ class Value:
     """A namespace value: an interval, plus what it was computed from where
     that keeps an identity (see the module text).  ``+``, ``-``, ``*``, unary
     ``-`` and the comparisons are the contract's operators."""
-    __slots__ = ("iv", "floor_of", "complement_of", "weights")
+    __slots__ = ("iv", "floor_of", "complement_of", "weights", "unit", "dot")
 
-    def __init__(self, iv: Interval, floor_of=None, complement_of=None, weights=()):
-        self.iv = iv
+    def __init__(self, iv: Interval, floor_of=None, complement_of=None, weights=(), unit=None, dot=None):
+        self.iv = float32_safe(iv)
+        self.unit = unit                    # (vector, i): this is component i of a unit vector
+        self.dot = dot                      # (vectors, indices): a partial dot product of two
         self.floor_of = floor_of            # this is floor(floor_of)
         self.complement_of = complement_of  # this is 1 - complement_of
         self.weights = weights              # ((t, factor interval, is 1 - t), ...): this is factor * weight
@@ -261,7 +305,14 @@ class Value:
         other = wrap(other)
         got = add(self.iv, other.iv)
         mixed = _mix(self, other)
-        return Value(got if mixed is None else got.intersect(mixed))
+        if mixed is not None:
+            got = got.intersect(mixed)
+        dot = None
+        if self.dot and other.dot and self.dot[0] == other.dot[0] and not self.dot[1] & other.dot[1]:
+            dot = (self.dot[0], self.dot[1] | other.dot[1])
+            if len(dot[1]) == 3:            # the dot product of two unit vectors
+                got = got.intersect(UNIT_DOT)
+        return Value(got, dot=dot)
 
     __radd__ = __add__
 
@@ -287,12 +338,16 @@ class Value:
             if w.complement_of is not None:
                 weights.append((w.complement_of, f.iv, True))
             weights.append((w, f.iv, False))
-        return Value(mul(self.iv, other.iv), weights=tuple(weights))
+        dot = None
+        if self.unit and other.unit and self.unit[1] == other.unit[1]:
+            dot = (frozenset((self.unit[0], other.unit[0])), frozenset((self.unit[1],)))
+        return Value(mul(self.iv, other.iv), weights=tuple(weights), dot=dot)
 
     __rmul__ = __mul__
 
     def __neg__(self):
-        return Value(neg(self.iv))
+        unit = (("-", self.unit[0]), self.unit[1]) if self.unit else None
+        return Value(neg(self.iv), unit=unit)
 
     def _cmp(self, other, op) -> Truth:
         holds, fails = _COMPARISONS[op]
@@ -500,7 +555,8 @@ class IntervalMath:
 
     # -- the scene ----------------------------------------------------------
     def surface(self, name: str) -> tuple:
-        return tuple(Value(c) for c in self.scene.surface(name))
+        unit = name in ("normal", "eye", "view")
+        return tuple(Value(c, unit=((name,), i) if unit else None) for i, c in enumerate(self.scene.surface(name)))
 
     def layer(self, name: str, channel: int) -> Value:
         return Value(self.scene.layer(name, channel))
@@ -509,10 +565,11 @@ class IntervalMath:
         from matc.semantics.lighting import point_light
         zero = self.const(0.0)
         total = (zero, zero, zero)
-        for kind, vector, colour in self.scene.lights():
+        for k, (kind, vector, colour) in enumerate(self.scene.lights()):
             col = tuple(self.const(c) for c in colour)
             if kind == "directional":
-                L, att = tuple(self.const(c) for c in vector), self.const(1.0)
+                L = tuple(Value(Interval.point(c), unit=(("light", k), i)) for i, c in enumerate(vector))
+                att = self.const(1.0)
             else:
                 L, att = point_light(self, tuple(self.const(c) for c in vector), self.surface("position"))
             term = lit(col, L, att)
@@ -520,7 +577,20 @@ class IntervalMath:
         return total
 
     def by_environment(self, uniform, sky, image):
-        return {"uniform": uniform, "sky": sky, "image": image}[self.scene.environment_kind()]()
+        kind = self.scene.environment_kind()
+        got = {"uniform": uniform, "sky": sky, "image": image}[kind]()
+        if kind != "sky":
+            return got
+        # The semantics look along unit directions only, so a sky's weight is
+        # in [0, 1] (to within the rounding of a float32 unit vector): its
+        # value lies between ground and zenith, which intervals over the
+        # components of a reflected direction cannot see.
+        out = []
+        for v, g, z in zip(got, self.scene.environment_color("ground"), self.scene.environment_color("zenith")):
+            lo, hi = min(g, z), max(g, z)
+            m = 2e-6 * max(abs(g), abs(z)) + _TINY
+            out.append(Value(wrap(v).iv.intersect(Interval(lo - m, hi + m))))
+        return tuple(out)
 
     def env_color(self):
         return tuple(self.const(c) for c in self.scene.environment_color("color"))
