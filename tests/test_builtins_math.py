@@ -223,6 +223,8 @@ def test_an_unbounded_argument_says_how_to_bound_it():
     got = codes(body("sin(animation(\"pulse\"))"))
     assert len(got) == 1 and got[0][0] == "E120"
     assert "clamp(x, lo, hi)" in got[0][1] and "scene file" in got[0][1]
+    note = next(d for d in lowered(body('sin(animation("pulse"))')).diagnostics if d.code == "E120").notes[0]
+    assert note.message == 'animation("pulse") has no bounded range' and note.span.line == 4
     assert codes(body("sin(clamp(animation(\"pulse\"), 0, 3))")) == []
 
 

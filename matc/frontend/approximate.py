@@ -21,9 +21,9 @@ import functools
 import math
 import sys
 from dataclasses import dataclass
-from typing import Callable, Mapping, Optional
+from typing import Mapping, Optional
 
-from matc.diagnostics import diag
+from matc.diagnostics import Note, diag
 from matc.ir import fragments as ir
 from matc.ir.fragments import BlendType, RampChannel, RampType, Span, fragment_key
 
@@ -68,8 +68,6 @@ class Pending:
     span: Optional[Span]
 
 
-#: (fragments, id) -> the fragment's matc.passes.ranges.Range
-RangeOf = Callable[[Mapping[int, ir.Fragment], int], object]
 
 
 def exact_value(func: str, consts: tuple, x: tuple) -> tuple:
@@ -194,11 +192,11 @@ def _channel_spans(rng) -> tuple:
     return tuple((0.0, 0.0) if iv.empty else (iv.lo, iv.hi) for iv in rng.channels)
 
 
-def resolve(frags: dict, pending: list, target: float, range_of: RangeOf,
-            skip: set) -> tuple[dict, list]:
+def resolve(frags: dict, pending: list, target: float, ranges, skip: set) -> tuple[dict, list]:
     """Replace every placeholder of ``pending`` in ``frags`` by its ramps,
     dependencies first; (the new fragments, the diagnostics: a note per
-    approximation, an error per range that cannot be bounded).  Placeholders
+    approximation, an error per range that cannot be bounded).  ``ranges``
+    is a matc.passes.ranges.RangeAnalysis of the graph as it grows.  Placeholders
     in ``skip`` (whose argument failed, or that lie on a cycle) and those
     that fail become one-point ramps of NaN, quietly."""
     from matc.ir.graph import CycleError, dependencies_first
@@ -219,7 +217,7 @@ def resolve(frags: dict, pending: list, target: float, range_of: RangeOf,
         p, holder = by_id[fid], frags[fid]
         ramps = None
         if fid not in skip and holder.mapping in frags:
-            ramps = _lower(p, frags, holder.mapping, target, range_of, diags)
+            ramps = _lower(p, frags, holder.mapping, target, ranges, diags)
         if ramps is None:
             frags[fid] = _replace(holder, points=(ir.RampPoint(0.0, math.nan, math.nan, math.nan),))
         else:
@@ -227,14 +225,14 @@ def resolve(frags: dict, pending: list, target: float, range_of: RangeOf,
     return frags, diags
 
 
-def _lower(p: Pending, frags: dict, arg: int, target: float, range_of: RangeOf, diags: list):
+def _lower(p: Pending, frags: dict, arg: int, target: float, ranges, diags: list):
     """The ramps (reading ``arg``) that ``p`` lowers to; None after an error (in ``diags``)."""
     from matc.ir.graph import dependencies_first
     sub = dependencies_first([arg], lambda i: [r for r in ir.links(frags[i]) if r in frags])
     if p.func in RANGE_FREE:
         per_channel, zero = ((0.0, 0.0),) * 3, (False,) * 3
     else:
-        rng = range_of({i: frags[i] for i in sub}, arg)      # what arg reads: the graph may be large
+        rng = ranges.range_of(frags, arg)
         per_channel = _channel_spans(rng)
         # a channel that is a constant where the function is 0 adds nothing (unless it may be NaN)
         zero = tuple(lo == hi and not iv.may_nan and exact_value(p.func, (k,) * 3, (lo,) * 3)[0] == 0.0
@@ -243,7 +241,8 @@ def _lower(p: Pending, frags: dict, arg: int, target: float, range_of: RangeOf, 
     channels = (0,) if grey else tuple(c for c in range(3) if not zero[c]) or (0,)
     unbounded = [c for c in channels if not all(map(math.isfinite, per_channel[c]))]
     if unbounded:
-        diags.append(_unbounded(p, unbounded, per_channel, grey))
+        diags.append(_unbounded(p, unbounded, per_channel, grey,
+                                [frags[i] for i in ranges.unbounded_origins(frags, arg)]))
         return None
     lowered = {}
     for c in channels:
@@ -308,7 +307,7 @@ def _up(x: float) -> str:
     return f"{math.ceil(x / step - 1e-9) * step:.3g}"
 
 
-def _unbounded(p: Pending, channels: list, spans: tuple, grey: bool):
+def _unbounded(p: Pending, channels: list, spans: tuple, grey: bool, origins: list):
     if grey or len(channels) == 3:
         which, (lo, hi) = "its argument", spans[channels[0]]
     else:
@@ -317,4 +316,19 @@ def _unbounded(p: Pending, channels: list, spans: tuple, grey: bool):
     return diag("E120", f"{p.func}() lowers to ramps over the range its argument takes, but {which} has no "
                         f"bounded range (the analysis finds [{_num(lo)}, {_num(hi)}]): wrap the argument in "
                         "clamp(x, lo, hi), or declare the range of the layer or animation it reads in the "
-                        "scene file", p.span)
+                        "scene file", p.span,
+                [Note(f"{_origin(f)} has no bounded range", f.span) for f in origins[:3]])
+
+
+def _origin(f: ir.Fragment) -> str:
+    """What a fragment whose range is unbounded is, in the author's words."""
+    if isinstance(f, ir.Animation):
+        return f'animation("{f.label}")'
+    if isinstance(f, ir.Geometry):
+        layers = sorted({x for x in (f.layer_r, f.layer_g, f.layer_b) if x})
+        return "geometry layer " + ", ".join(f'"{x}"' for x in layers)
+    if isinstance(f, ir.Texture):
+        return f"the bitmap of node {f.bitmap}"
+    if isinstance(f, ir.Blender) and f.type == BlendType.DIVIDE:
+        return "a division by a range holding 0"
+    return f"a {f.TYPE.name.lower()} fragment"

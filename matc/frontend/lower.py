@@ -169,7 +169,7 @@ class MaterialLowering:
         the graph is whole and ranges can be known.  One whose argument
         failed or lies on a cycle (both reported) is left a constant."""
         from matc.ir.graph import CycleError
-        from matc.passes.ranges import range_of
+        from matc.passes.ranges import RangeAnalysis
         skip = set()
         for p in self.pending:
             try:
@@ -179,7 +179,7 @@ class MaterialLowering:
             if needs is None or self.stand_ins.intersection(needs):
                 skip.add(p.fid)
         frags, diags = approximate.resolve(frags, self.pending, self.approx_error,
-                                           lambda fs, i: range_of(fs, i, self.range_context), skip)
+                                           RangeAnalysis(self.range_context), skip)
         self.diags.extend(diags)
         return frags
 
