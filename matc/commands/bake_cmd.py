@@ -14,7 +14,7 @@ from matc.display import display
 from matc.limits import MAX_SAMPLES
 from matc.commands.common import show
 from matc.commands.options import (FINITE, INPUT_KINDS, SAMPLES, SIZE, LABEL_RENAMES, Renamed, RenamedOptions,
-                                   color_option, input_kind)
+                                   approx_error_option, color_option, input_kind)
 
 
 class _Progress:
@@ -109,11 +109,12 @@ class _Progress:
 @click.option("-f", "--format", "report", type=click.Choice(["text", "json"]), default="text", show_default=True,
               help="json: what was written (each map's file, role, size, metadata) on standard output.")
 @click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True)
+@approx_error_option
 @color_option
 def command(file, out, materials, label, maps, normal_strength, normal_convention, height_range, side, size,
             samples, precision, fmt, bits, compression, mipmap, engine, scene, layers, bitmaps, lights, environment,
             normal, view, alternative, time_, tileable, shrink_constant, gltf, mtlx, quiet, report, input_format,
-            color):
+            color, approx_error=None):
     """Bake FILE's material to a texture: its OUTPUT on the bake plane (the unit
     square, u right, v up, viewed head-on), lit by the bake context; or, with
     --map, a texture set of maps from one evaluation.
@@ -136,7 +137,8 @@ def command(file, out, materials, label, maps, normal_strength, normal_conventio
                             compression=compression, mipmap=mipmap, engine=engine, shrink_constant=shrink_constant,
                             tileable=tileable)
     options = api.ContextOptions(scene=scene, layers=layers, bitmaps=bitmaps, lights=lights,
-                                 environment=environment, time=time_, alternative=alternative)
+                                 environment=environment, time=time_, alternative=alternative,
+                                 approx_error=approx_error)
     bar = _Progress(not quiet and sys.stderr.isatty(), f"{width}x{height}")
     try:
         if maps or packages:
