@@ -229,6 +229,8 @@ def _ramp_bound(frag: Ramp, x: Range) -> Optional[Range]:
     if not pts or not all(math.isfinite(c) for p in pts for c in p.rgb) \
             or not all(math.isfinite(b - a) for a, b in zip(pos, pos[1:]) if math.isfinite(a) and math.isfinite(b)):
         return None
+    if not 0 <= int(frag.channel) < 3:          # an undefined channel (an invalid graph): no bound
+        return None
     v = x.channels[int(frag.channel)]
     ordered = all(a < b for a, b in zip(pos, pos[1:]))
     if v.empty:
