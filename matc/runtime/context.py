@@ -90,6 +90,9 @@ class BakeContext:
     #: layer name -> per channel (lo, hi): the values a scene promises the layer
     #: takes on any surface (matc.passes.ranges joins them with the bake source's)
     layer_ranges: Mapping[str, tuple] = field(default_factory=dict)
+    #: noise fragment id -> matc.semantics.noise.Tiling: the bake plane wraps
+    #: (matc bake --tileable; matc.passes.tiling decides them for the material baked)
+    noise_tiling: Mapping[int, object] = field(default_factory=dict)
 
     def replace(self, **changes) -> "BakeContext":
         return dataclasses.replace(self, **changes)
@@ -122,6 +125,8 @@ class BakeContext:
             "time": self.time, "animations": {k: list(v) for k, v in sorted(self.animations.items())},
             **({"layer_ranges": {k: [list(c) for c in v] for k, v in sorted(self.layer_ranges.items())}}
                if self.layer_ranges else {}),
+            **({"noise_tiling": {str(k): {"period": list(t.period), "scale": list(t.scale)}
+                                 for k, t in sorted(self.noise_tiling.items())}} if self.noise_tiling else {}),
         }
 
 
