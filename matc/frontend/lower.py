@@ -163,7 +163,10 @@ class MaterialLowering:
         the graph is whole and ranges can be known.  One whose argument
         failed or lies on a cycle (both reported) is left a constant."""
         from matc.ir.graph import CycleError
-        from matc.passes.ranges import fragment_ranges
+        from matc.passes.ranges import value_ranges
+
+        def fragment_ranges(fs):
+            return {i: tuple((c.lo, c.hi) for c in r.channels) for i, r in value_ranges(fs).items()}
         skip = set()
         for p in self.pending:
             try:

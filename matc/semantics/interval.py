@@ -559,7 +559,7 @@ class IntervalMath:
     def bitmap(self, frag):
         return self.scene.bitmap(frag)
 
-    def noise(self, base: str, x, y, z) -> Value:
+    def noise(self, base: str, x, y, z, period=None) -> Value:
         """Perlin in [-1, 1] and point in [0, 1] (both clamped there by
         matc.runtime.noise); NaN where a coordinate is not finite."""
         ivs = [wrap(c).iv for c in (x, y, z)]
