@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -22,15 +21,14 @@ sys.path.insert(0, str(ROOT))
 
 from matc import api  # noqa: E402
 from matc.runtime.bake import BakeSettings  # noqa: E402
-from matc.runtime.preview import gallery_bitmaps  # noqa: E402
 from matc.runtime.seam import seam  # noqa: E402
 
 STDLIB = ROOT / "stdlib_materials"
 
 
-def _bake(path: Path, label: str, size: int, tileable: bool, bitmaps: list):
+def _bake(path: Path, label: str, size: int, tileable: bool):
     settings = BakeSettings(output=label, width=size, height=size, engine="numpy", tileable=tileable)
-    return api.bake_texture(str(path), None, settings=settings, context=api.ContextOptions(bitmaps=bitmaps))
+    return api.bake_texture(str(path), None, settings=settings)     # with the bitmaps the stdlib ships
 
 
 def main(argv=None) -> int:
@@ -38,20 +36,18 @@ def main(argv=None) -> int:
     ap.add_argument("--size", type=int, default=128)
     args = ap.parse_args(argv)
     rows, notes = [], []
-    with tempfile.TemporaryDirectory() as tmp:
-        bitmaps = [f"{node}={file}" for node, file in gallery_bitmaps(tmp).items()]
-        for path in sorted(STDLIB.glob("*.mat")):
-            for label in ("color", "displacement"):
-                tiled = _bake(path, label, args.size, True, bitmaps)
-                if tiled.pixels is None:
-                    continue            # no such output (common.mat has no material)
-                plain = _bake(path, label, args.size, False, bitmaps)
-                t, p = seam(tiled.pixels), seam(plain.pixels)
-                codes = sorted({d.code for d in tiled.diagnostics if d.code in ("W710", "W711")})
-                verdict = "cannot tile" if "W710" in codes else "adjusted" if codes else "tiles"
-                rows.append((f"{tiled.material} {label}", verdict, t, p))
-                notes.extend(f"{tiled.material} {label}: {d.code} {d.message}"
-                             for d in tiled.diagnostics if d.code in ("W710", "W711"))
+    for path in sorted(STDLIB.glob("*.mat")):
+        for label in ("color", "displacement"):
+            tiled = _bake(path, label, args.size, True)
+            if tiled.pixels is None:
+                continue            # no such output (common.mat has no material)
+            plain = _bake(path, label, args.size, False)
+            t, p = seam(tiled.pixels), seam(plain.pixels)
+            codes = sorted({d.code for d in tiled.diagnostics if d.code in ("W710", "W711")})
+            verdict = "cannot tile" if "W710" in codes else "adjusted" if codes else "tiles"
+            rows.append((f"{tiled.material} {label}", verdict, t, p))
+            notes.extend(f"{tiled.material} {label}: {d.code} {d.message}"
+                         for d in tiled.diagnostics if d.code in ("W710", "W711"))
     print(f"seam = max wrap difference / max neighbour difference, {args.size}x{args.size}, numpy, 1 sample")
     print(f"{'material output':28} {'analysis':12} {'--tileable':>22} {'plain':>22}")
     for name, verdict, t, p in rows:

@@ -157,7 +157,6 @@ def test_cli_quick_table(tmp_path):
 
 @pytest.mark.parametrize("args, rc, code", [
     (["common.mat"], 2, "E901"),
-    (["checker.mat"], 1, "E700"),
     (["marble.mat", "--samples", "2"], 2, "E901"),
     (["marble.mat", "--label", "audio"], 1, "E701"),
     (["marble.mat", "--scene", "nope.json"], 2, "E702"),

@@ -243,7 +243,6 @@ def test_cli_writes_a_png(tmp_path):
 
 @pytest.mark.parametrize("args, rc, code", [
     (["common.mat"], 2, "E901"),                               # no material
-    (["checker.mat"], 1, "E700"),                              # bitmap not bound
     (["checker.mat", "--bitmap", "4=missing.png"], 2, "E703"),
     (["marble.mat", "--label", "audio"], 1, "E701"),
     (["marble.mat", "--samples", "3"], 2, "E901"),

@@ -86,7 +86,7 @@ def _prepare(t: Target, root: str, client) -> _Target:
                                 context=context)
         st.report = format_text(got.diagnostics)
         st.inputs = {_relative(root, _in_root(root, p)): h for p, h in known.items()}
-        st.inputs.update({_relative(root, p): file_hash(p) for p in got.imports})
+        st.inputs.update({_relative(root, p): file_hash(p) for p in (*got.imports, *got.shipped_bitmaps)})
         if job is None:
             st.made = Made(t.out, got.exit_status() or 1, st.report)
             return st

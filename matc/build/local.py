@@ -71,7 +71,7 @@ def make_target(target: Target, root: str) -> Made:
         res = api.bake_texture(_in_root(root, target.source), out, settings=settings, material=target.material,
                                context=context)
         inputs = {_relative(root, _in_root(root, p)): h for p, h in known.items()}
-        inputs.update({_relative(root, p): file_hash(p) for p in res.imports})
+        inputs.update({_relative(root, p): file_hash(p) for p in (*res.imports, *res.shipped_bitmaps)})
         return Made(target.out, res.exit_status(), format_text(res.diagnostics), inputs)
     except Exception as e:          # a target that breaks fails alone (and says how)
         return Made(target.out, 2, f"matc build: {target.out}: {type(e).__name__}: {e}\n")

@@ -547,40 +547,22 @@ def render_sheet(materials: list, path: str, settings: PreviewSettings = Preview
 # --------------------------------------------------------------------------- the stdlib gallery
 
 
-def gallery_bitmaps(directory: str) -> dict[int, str]:
-    """Images for the stdlib materials' bitmap nodes (checker.mat reads node 4,
-    lod.mat node 7), written into ``directory``; deterministic."""
-    d = Path(directory)
-    d.mkdir(parents=True, exist_ok=True)
-    cells = (np.add.outer(np.arange(8), np.arange(8)) % 2).astype(np.float64)
-    board = np.where(cells[..., None] == 0, np.array([0.85, 0.82, 0.70]), np.array([0.10, 0.12, 0.20]))
-    rng = np.random.default_rng(7)
-    grain = rng.random((32, 32))
-    grain = (grain + np.roll(grain, 1, 0) + np.roll(grain, 1, 1) + np.roll(grain, (1, 1), (0, 1))) / 4
-    stone = np.stack([0.45 + 0.35 * grain, 0.42 + 0.30 * grain, 0.38 + 0.25 * grain], axis=2)
-    paths = {}
-    for node, name, px in ((4, "board.png", board), (7, "stone.png", stone)):
-        path = str(d / name)
-        write_image(px, path)
-        paths[node] = path
-    return paths
-
-
 GALLERY_STILL_TIME = 0.6                 # the time of an animated material's still
 GALLERY_ANIMATION = TimeRange(0.0, 1.0, 12)
 
 
 def render_gallery(out_dir: str, *, size: int = 384, samples: int = 9,
-                   sources: Optional[Iterable[str]] = None, work_dir: Optional[str] = None,
+                   sources: Optional[Iterable[str]] = None,
                    only: Optional[Iterable[str]] = None) -> list[str]:
     """A preview PNG per material of every stdlib file (or ``sources``), named
     after the material, into ``out_dir``, in the studio environment with the
     default display transform; a material with animation fragments also gets
-    a GIF over GALLERY_ANIMATION (its still is at GALLERY_STILL_TIME).
+    a GIF over GALLERY_ANIMATION (its still is at GALLERY_STILL_TIME); bitmap
+    nodes read the files each source ships (matc.runtime.default_bitmaps).
     ``only``: just the materials of these names.  Returns the files written."""
-    import tempfile
     from matc.compiler import compile_paths
     from matc.frontend.loader import bundled_stdlib
+    from matc.runtime.render import source_bitmaps
     if sources is None:
         std = bundled_stdlib()
         sources = sorted(str(p) for p in Path(std).glob("*.mat")) if std else []
@@ -589,21 +571,20 @@ def render_gallery(out_dir: str, *, size: int = 384, samples: int = 9,
     out.mkdir(parents=True, exist_ok=True)
     written = []
     still = PreviewSettings(size=size, samples=samples)
-    with tempfile.TemporaryDirectory() as tmp:
-        context = BakeContext(bitmaps=gallery_bitmaps(work_dir or tmp), time=GALLERY_STILL_TIME)
-        for src in sources:
-            res = compile_paths([src])
-            if res.program is None:
-                raise MatcError(res.diagnostics)
-            for m in res.program.materials:
-                if wanted is not None and m.name not in wanted:
-                    continue
-                path = str(out / f"{m.name}.png")
-                preview_to_file(m, path, still, context)
+    for src in sources:
+        res = compile_paths([src])
+        if res.program is None:
+            raise MatcError(res.diagnostics)
+        context = BakeContext(bitmaps=source_bitmaps(src, None, res.program.materials), time=GALLERY_STILL_TIME)
+        for m in res.program.materials:
+            if wanted is not None and m.name not in wanted:
+                continue
+            path = str(out / f"{m.name}.png")
+            preview_to_file(m, path, still, context)
+            written.append(path)
+            if animated(m):
+                path = str(out / f"{m.name}.gif")
+                preview_to_file(m, path, PreviewSettings(size=size, samples=samples, animate=GALLERY_ANIMATION),
+                                context)
                 written.append(path)
-                if animated(m):
-                    path = str(out / f"{m.name}.gif")
-                    preview_to_file(m, path, PreviewSettings(size=size, samples=samples, animate=GALLERY_ANIMATION),
-                                    context)
-                    written.append(path)
     return written

@@ -48,6 +48,7 @@ class Baked(Outcome):
     result: Optional[object] = None     # matc.runtime.bake.BakeResult, when written to a file
     pixels: Optional[object] = None     # (height, width, channels) array, when baked to memory
     imports: tuple = ()                 # real paths of the files the source's imports read
+    shipped_bitmaps: tuple = ()         # the bitmaps/ files beside the source that the bake reads
     sampling: Optional[object] = None   # matc.runtime.sampling.SamplingChoice, for --samples auto
 
 
@@ -155,6 +156,15 @@ def vml_bitmaps(source, input_format: Optional[str]) -> dict:
     return out
 
 
+def source_bitmaps(source, input_format: Optional[str], materials) -> dict:
+    """The bitmaps that come with ``source`` for ``materials``: a VML input's
+    own bitmap nodes, over the files in the ``bitmaps/`` folder beside the
+    source (matc.runtime.default_bitmaps); a scene and ``--bitmap`` sit above
+    both."""
+    from matc.runtime.default_bitmaps import bitmap_nodes, default_bitmaps
+    return {**default_bitmaps(source, bitmap_nodes(materials)), **vml_bitmaps(source, input_format)}
+
+
 def _sha256(source) -> Optional[str]:
     if source == "-":
         return None
@@ -218,7 +228,11 @@ def prepare_bake(source, out: Optional[str] = None, *, settings=None, material: 
         if mat is None:
             return got, None
         got.material = mat.name
-        ctx = build_context(sc, options, options.alternative, base_bitmaps=vml_bitmaps(source, input_format))
+        shipped = source_bitmaps(source, input_format, [mat])
+        got.shipped_bitmaps = tuple(sorted(p for p in shipped.values() if isinstance(p, str)))
+        if out is not None:
+            guard_outputs([out], list(got.shipped_bitmaps))
+        ctx = build_context(sc, options, options.alternative, base_bitmaps=shipped)
         ch: dict = {}
         if normal:
             ch["normal"] = ctxmod.normalize(ctxmod.parse_numbers(normal, 3, "--normal"), "normal")
@@ -300,7 +314,7 @@ def render_preview(source, out: Optional[str] = None, *, settings=None, material
         if mat is None:
             return got
         got.material = mat.name
-        ctx = build_context(sc, options, options.alternative, base_bitmaps=vml_bitmaps(source, input_format))
+        ctx = build_context(sc, options, options.alternative, base_bitmaps=source_bitmaps(source, input_format, [mat]))
         got.pixels = preview_to_file(mat, out, settings, ctx) if out is not None else render(mat, settings, ctx)
     except MatcError as e:
         got.diagnostics.extend(e.diagnostics)
@@ -340,15 +354,16 @@ def render_sheet(sources, out: str, *, settings=None, context: Optional[ContextO
         sc = _scene(options)
         settings.check()
         image_kind(out)
-        ctx = build_context(sc, options, options.alternative)
-        mats = []
+        mats, shipped = [], {}
         for f in files:
             res = compile_paths([f], kind=input_format, scene=sc)
             got.diagnostics.extend(res.diagnostics)
             if res.program is not None:
                 mats += res.program.materials
+                shipped = {**source_bitmaps(f, input_format, res.program.materials), **shipped}
         if not got.ok:
             return got
+        ctx = build_context(sc, options, options.alternative, base_bitmaps=shipped)
         got.materials = [m.name for m in mats]
         draw_sheet(mats, out, settings, ctx, columns)
     except MatcError as e:
@@ -374,7 +389,7 @@ def bench(source, *, material: Optional[str] = None, context: Optional[ContextOp
         if mat is None:
             return got
         got.material = mat.name
-        ctx = build_context(sc, options, base_bitmaps=vml_bitmaps(source, input_format))
+        ctx = build_context(sc, options, base_bitmaps=source_bitmaps(source, input_format, [mat]))
         from matc.runtime.benchmark import run_bench
         from matc.runtime.evaluate import check_context
         missing = check_context(mat, grid.get("output", "color"), grid.get("side", "front"), ctx)
