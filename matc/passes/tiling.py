@@ -155,7 +155,7 @@ def combine(*args, scalar=None):
     for a in shapes:
         if isinstance(a, Affine):
             causes += ((None, f"{NONLINEAR}{a.text()}"),)
-    return Broken(causes) if causes else PERIODIC
+    return Broken(tuple(dict.fromkeys(causes))) if causes else PERIODIC      # once each: DAGs share causes
 
 
 def _neg(a):
