@@ -1,6 +1,6 @@
 """Make the bitmaps the stdlib materials ship with, stdlib_materials/bitmaps/.
 
-    python bench/make_stdlib_bitmaps.py
+    python bench/make_stdlib_bitmaps.py [--out stdlib_materials/bitmaps]
 
 A texture's bitmap node N that no scene or --bitmap binds is read from
 bitmaps/N.png beside the material (matc.runtime.default_bitmaps); these are
@@ -10,6 +10,7 @@ same bytes.
 """
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -39,10 +40,13 @@ def stone() -> np.ndarray:
 BITMAPS = {4: board, 7: stone}
 
 
-def main() -> int:
-    OUT.mkdir(parents=True, exist_ok=True)
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=str(OUT))
+    out = Path(ap.parse_args(argv).out)
+    out.mkdir(parents=True, exist_ok=True)
     for node, make in sorted(BITMAPS.items()):
-        path = OUT / f"{node}.png"
+        path = out / f"{node}.png"
         write_image(make(), str(path))
         print(path)
     return 0
