@@ -47,7 +47,8 @@ def context_options(f):
                      help="A geometry layer: SOURCE is u, v, x, y, z, position, normal, a number, r,g,b, "
                           "or none (repeatable)."),
         click.option("--bitmap", "bitmaps", multiple=True, metavar="NODE=FILE",
-                     help="The image a bitmap node reads (any format OpenImageIO reads; repeatable)."),
+                     help="The image a bitmap node reads (any format OpenImageIO reads; repeatable); "
+                          "default: bitmaps/NODE.png beside the material, if there is one."),
         click.option("--light", "lights", multiple=True, metavar="SPEC",
                      help="directional:X,Y,Z[:R,G,B], point:X,Y,Z[:R,G,B] or none; replaces the default "
                           "lights (repeatable)."),
