@@ -7,8 +7,8 @@ ones) and prints the seam measure of matc.runtime.seam: the largest
 difference across the wrap (last column against first, last row against
 first) over the largest difference of neighbouring pixels inside, so 1 or
 less means the wrap is no larger than any step inside the texture.  Then,
-for each material the tiling analysis says cannot tile (W710) or had to
-adjust (W711), the diagnostics' messages.
+for each material the tiling analysis says cannot tile (W720) or had to
+adjust (W721), the diagnostics' messages.
 """
 from __future__ import annotations
 
@@ -43,11 +43,11 @@ def main(argv=None) -> int:
                 continue            # no such output (common.mat has no material)
             plain = _bake(path, label, args.size, False)
             t, p = seam(tiled.pixels), seam(plain.pixels)
-            codes = sorted({d.code for d in tiled.diagnostics if d.code in ("W710", "W711")})
-            verdict = "cannot tile" if "W710" in codes else "adjusted" if codes else "tiles"
+            codes = sorted({d.code for d in tiled.diagnostics if d.code in ("W720", "W721")})
+            verdict = "cannot tile" if "W720" in codes else "adjusted" if codes else "tiles"
             rows.append((f"{tiled.material} {label}", verdict, t, p))
             notes.extend(f"{tiled.material} {label}: {d.code} {d.message}"
-                         for d in tiled.diagnostics if d.code in ("W710", "W711"))
+                         for d in tiled.diagnostics if d.code in ("W720", "W721"))
     print(f"seam = max wrap difference / max neighbour difference, {args.size}x{args.size}, numpy, 1 sample")
     print(f"{'material output':28} {'analysis':12} {'--tileable':>22} {'plain':>22}")
     for name, verdict, t, p in rows:

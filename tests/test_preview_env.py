@@ -238,3 +238,52 @@ def test_a_good_user_environment_changes_the_picture(tmp_path):
     _, pb = read(b)
     r, c = world_to_pixel(-0.9, 0.0, 24)            # the rim reflects the environment at a grazing angle
     assert pb[r, c, 0] > pb[r, c, 2] and not np.array_equal(pa, pb)
+
+
+def test_an_hdr_environment_and_the_studio_spelling_in_bake(tmp_path):
+    hdr = tmp_path / "studio.hdr"
+    buf = oiio.ImageBuf(np.ascontiguousarray(studio.studio_pixels()))
+    assert buf.write(str(hdr))
+    out = tmp_path / "p.png"
+    r = matc("preview", str(STDLIB / "glass.mat"), "-o", str(out), "--size", "16", "--samples", "1",
+             "--environment", f"image:{hdr}", text=True)
+    assert r.returncode == 0, r.stderr
+    baked = tmp_path / "b.exr"
+    src = tmp_path / "r.mat"
+    src.write_text("material r { output color(front: reflection()) }\n", encoding="utf-8")
+    r = matc("bake", str(src), "-o", str(baked), "--size", "4", "--environment", "studio", text=True)
+    assert r.returncode == 0, r.stderr
+    # head-on, the plane reflects the studio's zenith (behind the preview's camera): the room's ceiling-floor mix
+    got = np.asarray(oiio.ImageBuf(str(baked)).getpixel(2, 2))
+    assert 0.0 < got[0] < 1.0
+
+
+def test_pictures_do_not_depend_on_numpys_simd_loops(tmp_path):
+    """The same environment look-ups and sRGB decoding, bit for bit, with
+    numpy's CPU-specific loops (AVX2, AVX-512 ...) turned off: its float32
+    atan2, asin and power differ in the last bit between them."""
+    import os
+    import subprocess
+    import sys
+    try:
+        from numpy._core import _multiarray_umath as umath
+    except ImportError:                                  # numpy 1
+        from numpy.core import _multiarray_umath as umath
+    found = [f for f in umath.__cpu_dispatch__ if umath.__cpu_features__.get(f)]
+    if not found:
+        pytest.skip("numpy dispatches to no CPU-specific loops here")
+    script = ("import hashlib, numpy as np\n"
+              "from matc.runtime import preview as pv\n"
+              "from matc.runtime.evaluate import environment_along, srgb_to_linear\n"
+              "d = np.random.default_rng(5).normal(size=(200000, 3))\n"
+              "d /= np.linalg.norm(d, axis=1, keepdims=True)\n"
+              "env = environment_along(pv.preview_context(), d, np.float32)\n"
+              "lin = srgb_to_linear(np.random.default_rng(6).random(200000, dtype=np.float32))\n"
+              "print(hashlib.sha256(env.tobytes() + lin.tobytes()).hexdigest())\n")
+    digests = []
+    for extra in ({}, {"NPY_DISABLE_CPU_FEATURES": " ".join(found)}):
+        env = {**os.environ, "PYTHONPATH": str(ROOT), **extra}
+        r = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        digests.append(r.stdout.strip())
+    assert digests[0] == digests[1]

@@ -71,7 +71,7 @@ def test_a_fractional_span_is_scaled_to_the_nearest_whole_number_with_a_warning(
     assert t.period == (6, 6, 256)
     assert t.scale[0] == pytest.approx(6 / 5.6) and t.scale[2] == 1.0
     (d,) = a.diagnostics
-    assert d.code == "W711" and "noise 'n'" in d.message and d.span is not None
+    assert d.code == "W721" and "noise 'n'" in d.message and d.span is not None
     assert "its x (5.6u) spans 5.6" in d.message and "its y (5.6v)" in d.message and "span 6" in d.message
     assert a.tiles
 
@@ -91,21 +91,21 @@ def test_a_coordinate_outside_the_lattice_period_keeps_a_power_of_two():
     _, a = _analyse(_mat("    n = noise(perlin, uv * 6 + 1000)\n    output color(front: n)"))
     (t,) = a.noise.values()
     assert t.period == (2, 2, 256)
-    assert any(d.code == "W711" and "repeats every 2 cells" in d.message for d in a.diagnostics)
+    assert any(d.code == "W721" and "repeats every 2 cells" in d.message for d in a.diagnostics)
 
 
 def test_a_ramp_over_u_cannot_tile_and_is_named_with_its_span():
     m, a = _analyse(_mat("    r = ramp(uv, channel: red) {\n        0: rgb(0, 0, 0)\n        1: rgb(1, 1, 1)\n    }\n"
                          "    output color(front: r)"))
     (d,) = a.diagnostics
-    assert d.code == "W710" and "ramp 'r'" in d.message and "u" in d.message
+    assert d.code == "W720" and "ramp 'r'" in d.message and "u" in d.message
     assert d.span is not None and d.span.line == 3
     assert not a.tiles and shape_kind(a.shapes[output_root(m, "color", "front")]) == "non-periodic"
 
 
 def test_an_output_that_is_u_itself_cannot_tile():
     _, a = _analyse(_mat("    output color(front: uv)"))
-    assert [d.code for d in a.diagnostics] == ["W710"] and "does not repeat" in a.diagnostics[0].message
+    assert [d.code for d in a.diagnostics] == ["W720"] and "does not repeat" in a.diagnostics[0].message
 
 
 def test_a_point_light_cannot_tile_a_directional_one_can():
@@ -113,13 +113,13 @@ def test_a_point_light_cannot_tile_a_directional_one_can():
     assert _analyse(text)[1].diagnostics == ()
     ctx = BakeContext(lights=(LightSource("point", (0.5, 0.5, 1.0)),))
     (d,) = _analyse(text, ctx)[1].diagnostics
-    assert d.code == "W710" and "point light" in d.message and "light 'l'" in d.message
+    assert d.code == "W720" and "point light" in d.message and "light 'l'" in d.message
 
 
 def test_a_bitmap_tiles_when_mapped_a_whole_number_of_times():
     assert _analyse(_mat("    output color(front: texture(4, uv * 3))"))[1].diagnostics == ()
     (d,) = _analyse(_mat("    output color(front: texture(4, uv * 1.5))"))[1].diagnostics
-    assert d.code == "W710" and "bitmap" in d.message
+    assert d.code == "W720" and "bitmap" in d.message
 
 
 def test_noise_of_noise_and_lighting_tile():
@@ -139,6 +139,14 @@ def test_the_tiled_walk_with_the_lattice_period_is_the_untiled_noise_bit_for_bit
     fast = noise.perlin(*pts.T, dtype)
     tiled = noise._perlin_tiled(*pts.T, UNTILED, np.dtype(dtype))
     assert np.array_equal(fast, tiled)
+
+
+def test_the_numpy_cells_are_wrap_cell_for_every_period():
+    from matc.semantics.noise import wrap_cell
+    c = np.arange(-300, 300)
+    for p in range(1, 257):
+        assert np.array_equal(noise._wrapped_cells(c, p, (-1, 0, 1))[1], wrap_cell(c + 1, p)), p
+        assert all(0 <= wrap_cell(int(i), p) < p for i in (-511, -257, 0, 511))
 
 
 @pytest.mark.parametrize("kind", [0, 1, 2, 3])
@@ -188,7 +196,7 @@ def _stdlib_materials():
 def test_every_stdlib_material_that_the_analysis_says_tiles_has_no_seam(path, tmp_path):
     bitmaps = [f"{n}={_checker(tmp_path)}" for n in (4, 7)] if path.stem in ("checker", "lod") else []
     tiled = _bake(path, True, bitmaps)
-    if any(d.code == "W710" for d in tiled.diagnostics):
+    if any(d.code == "W720" for d in tiled.diagnostics):
         pytest.skip(f"{path.stem} cannot tile: {tiled.diagnostics[0].message}")
     s = seam(tiled.pixels)
     assert s.tiles, f"{path.stem}: wrap {s.wrap} > largest neighbour step {s.inside}"
@@ -213,7 +221,7 @@ def test_without_tileable_noise_shows_a_seam_and_with_it_none(name, tmp_path):
         path.write_text(_mat(f"    output color(front: {NOISES[name]})"))
     plain = seam(_bake(path, False).pixels)
     tiled_bake = _bake(path, True)
-    assert not any(d.code == "W710" for d in tiled_bake.diagnostics)
+    assert not any(d.code == "W720" for d in tiled_bake.diagnostics)
     tiled = seam(tiled_bake.pixels)
     assert not plain.tiles and plain.wrap > tiled.wrap
     assert tiled.tiles, f"wrap {tiled.wrap} > largest neighbour step {tiled.inside}"
@@ -248,7 +256,7 @@ def test_bake_tileable_writes_the_setting_and_warns_where_it_cannot(tmp_path):
     r = subprocess.run([sys.executable, "-m", "matc", "bake", str(src), "--tileable", "--size", "16", "-q",
                         "--engine", "numpy", "-o", str(out)], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
-    assert "[W710]" in r.stderr and "ramp 'r'" in r.stderr and "Traceback" not in r.stderr
+    assert "[W720]" in r.stderr and "ramp 'r'" in r.stderr and "Traceback" not in r.stderr
     import OpenImageIO as oiio
     spec = oiio.ImageInput.open(str(out)).spec()
     assert json.loads(spec.getattribute("matc:settings"))["tileable"] is True

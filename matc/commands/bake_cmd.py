@@ -1,6 +1,8 @@
-"""matc bake: a material's output baked to an EXR or PNG texture."""
+"""matc bake: a material's output baked to an EXR, PNG or TIFF texture, or a
+texture set (--map) of one or more materials."""
 from __future__ import annotations
 
+import json
 import sys
 
 import click
@@ -8,6 +10,7 @@ import click
 from matc import api
 from matc.runtime import engines as _engines
 from matc.diagnostics import Severity
+from matc.display import display
 from matc.limits import MAX_SAMPLES
 from matc.commands.common import show
 from matc.commands.options import (FINITE, INPUT_KINDS, SAMPLES, SIZE, LABEL_RENAMES, Renamed, RenamedOptions,
@@ -39,13 +42,28 @@ class _Progress:
 
 
 @click.command("bake", cls=RenamedOptions,
-               renamed=LABEL_RENAMES + (Renamed("--format", "--pixel-type", why="--format is a report's format"),))
+               renamed=LABEL_RENAMES + (Renamed("--format", "--pixel-type", why="--format is a report's format",
+                                                only_values=("half", "float")),))
 @click.argument("file", type=click.Path(allow_dash=True))
 @click.option("-o", "--output", "out", required=True, type=click.Path(dir_okay=False),
-              help="The texture to write: .exr (half/float, zip) or .png (8-bit).")
-@click.option("-m", "--material", help="Which material of FILE (needed when it has several).")
+              help="The texture to write: .exr (half/float), .png (8/16-bit), .tif/.tiff (8/16-bit or float) or "
+                   ".tx (a tiled, mip-mapped texture); with --map a pattern of {material} and {map} "
+                   "(out/{material}_{map}.png).")
+@click.option("-m", "--material", "materials", multiple=True,
+              help="Which material of FILE (needed when it has several; with --map repeatable, and every "
+                   "material when none is given and -o has {material}).")
 @click.option("--label", "label", default="color", show_default=True,
               help="Output label to bake: color, displacement (a one-channel height), or another label.")
+@click.option("--map", "maps", multiple=True, metavar="MAP",
+              help="A map of the texture set to write (repeatable): color, albedo, normal, height, "
+                   "reflection or an output label; all from one evaluation (matc-bake(1), TEXTURE SETS).")
+@click.option("--normal-strength", type=FINITE, default=1.0, show_default=True,
+              help="Scale of the slope in a normal map (1: the displacement in units of the plane).")
+@click.option("--normal-convention", type=click.Choice(["opengl", "directx"]), default="opengl",
+              show_default=True, help="opengl: +Y up (Blender, Unity, Godot, glTF); directx: -Y (Unreal).")
+@click.option("--height-range", type=click.Choice(["normalized", "absolute"]), default="normalized",
+              show_default=True, help="A height map normalised to [0, 1] (its range in the metadata) or "
+                                      "the displacement's own values.")
 @click.option("--side", type=click.Choice(["front", "back"]), default="front", show_default=True)
 @click.option("--size", type=SIZE, default="1024", show_default=True, help="W or WxH pixels.")
 @click.option("--samples", type=SAMPLES, default="auto", show_default=True,
@@ -54,8 +72,15 @@ class _Progress:
                    "half a step of the output's encoding.")
 @click.option("--precision", type=click.Choice(["float32", "float64"]), default="float32", show_default=True,
               help="float32: fast path; float64: the reference path.")
-@click.option("--pixel-type", "fmt", type=click.Choice(["half", "float"]), default="half", show_default=True,
-              help="EXR pixel type.")
+@click.option("--pixel-type", "fmt", type=click.Choice(["half", "float"]),
+              help="Float pixels: .exr and .tx half (the default) or float; .tif float.")
+@click.option("--bits", type=click.Choice(["8", "16"]),
+              help="Integer pixels: .png 8 (the default) or 16; .tif 8 or 16 (the default).")
+@click.option("--compression", type=click.Choice(["zip", "piz", "dwaa", "none"]),
+              help="Lossless zip (the default), piz or none; dwaa is lossy.  .exr takes all four, .tif and .tx "
+                   "zip or none, .png none of them.")
+@click.option("--mipmap", is_flag=True,
+              help="A tiled, mip-mapped .exr, as engines and renderers stream (.tx always is).")
 @click.option("--engine", default="auto", show_default=True, help=_engines.help_text())
 @click.option("--scene", type=click.Path(dir_okay=False), help="A scene file (JSON): see matc-bake(1).")
 @click.option("--layer", "layers", multiple=True, metavar="NAME=SOURCE",
@@ -73,40 +98,94 @@ class _Progress:
 @click.option("--alternative", type=click.Choice(["a", "b"]), help="Which path every alternative takes (default a).")
 @click.option("--time", "time_", type=FINITE, help="The value of animation fragments (default 0).")
 @click.option("--tileable", is_flag=True,
-              help="Opposite edges meet: noise over u and v becomes periodic (W710 names what cannot tile).")
+              help="Opposite edges meet: noise over u and v becomes periodic (W720 names what cannot tile).")
 @click.option("--shrink-constant", is_flag=True, help="Write a bake whose pixels are all equal as 1x1.")
+@click.option("--gltf", "gltf", type=click.Path(dir_okay=False), metavar="FILE.gltf|FILE.glb",
+              help="Also write a glTF 2.0 asset: a quad carrying the set (albedo, normal) as its material; "
+                   "implies --map (matc-bake(1), PACKAGES).")
+@click.option("--mtlx", "mtlx", type=click.Path(dir_okay=False), metavar="FILE.mtlx",
+              help="Also write a MaterialX document: image nodes (albedo, normal, height) feeding a "
+                   "standard_surface; implies --map.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no notes.")
+@click.option("-f", "--format", "report", type=click.Choice(["text", "json"]), default="text", show_default=True,
+              help="json: what was written (each map's file, role, size, metadata) on standard output.")
 @click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True)
 @color_option
-def command(file, out, material, label, side, size, samples, precision, fmt, engine, scene, layers, bitmaps,
-            lights, environment, normal, view, alternative, time_, shrink_constant, quiet, input_format, color,
-            tileable):
+def command(file, out, materials, label, maps, normal_strength, normal_convention, height_range, side, size,
+            samples, precision, fmt, bits, compression, mipmap, engine, scene, layers, bitmaps, lights, environment,
+            normal, view, alternative, time_, tileable, shrink_constant, gltf, mtlx, quiet, report, input_format,
+            color):
     """Bake FILE's material to a texture: its OUTPUT on the bake plane (the unit
-    square, u right, v up, viewed head-on), lit by the bake context.
+    square, u right, v up, viewed head-on), lit by the bake context; or, with
+    --map, a texture set of maps from one evaluation.
 
     Exit status: 0 baked, 1 the material has errors or reads what the context
     lacks, 2 usage or I/O trouble.  No partial file is ever left behind.
     """
     from matc.runtime.bake import BakeSettings
     width, height = size
+    label_given = click.get_current_context().get_parameter_source("label") != click.core.ParameterSource.DEFAULT
+    packages = [(option, path) for option, path in (("--gltf", gltf), ("--mtlx", mtlx)) if path is not None]
+    if (maps or packages) and (label_given or shrink_constant):
+        what = "--map bakes a texture set" if maps else f"{packages[0][0]} packages a texture set"
+        raise click.UsageError(f"{what}; {'--label' if label_given else '--shrink-constant'}"
+                               " is for a single output (bake a label as --map LABEL)")
+    if not maps and not packages and len(materials) > 1:
+        raise click.UsageError("several --material need --map (a texture set with {material} in -o)")
     settings = BakeSettings(output=label, side=side, width=width, height=height, samples=samples,
-                            precision=precision, format=fmt, engine=engine, shrink_constant=shrink_constant,
+                            precision=precision, format=fmt, bits=int(bits) if bits else None,
+                            compression=compression, mipmap=mipmap, engine=engine, shrink_constant=shrink_constant,
                             tileable=tileable)
     options = api.ContextOptions(scene=scene, layers=layers, bitmaps=bitmaps, lights=lights,
                                  environment=environment, time=time_, alternative=alternative)
     bar = _Progress(not quiet and sys.stderr.isatty(), f"{width}x{height}")
     try:
-        res = api.bake_texture(file, out, settings=settings, material=material, context=options, normal=normal,
-                               view=view, input_format=input_kind(input_format), progress=bar)
+        if maps or packages:
+            from matc.runtime.maps import MapOptions
+            mopts = MapOptions(normal_strength=normal_strength, normal_convention=normal_convention,
+                               height_range=height_range)
+            res = api.bake_set(file, out, maps=maps, materials=materials or None, settings=settings,
+                               map_options=mopts, context=options, normal=normal, view=view,
+                               input_format=input_kind(input_format), progress=bar, packages=packages)
+        else:
+            res = api.bake_texture(file, out, settings=settings, material=materials[0] if materials else None,
+                                   context=options, normal=normal, view=view, input_format=input_kind(input_format),
+                                   progress=bar)
     finally:
         bar.end()
     show(res.diagnostics, color, Severity.WARNING if quiet else Severity.NOTE)
+    if maps or packages:
+        if not quiet and res.ok:
+            for name, choice in res.sampling.items():
+                click.echo(f"matc bake: {display(name)}: {choice.describe()}", err=True)
+        if report == "json" and res.ok:
+            click.echo(_json([_set_json(ts) for ts in res.sets], res.engine))
+        raise SystemExit(res.exit_status())
     if res.sampling is not None and not quiet and res.result is not None:
         click.echo(f"matc bake: {res.sampling.describe()}", err=True)
     baked = res.result
+    if baked is not None and report == "json":
+        one = {"material": res.material, "maps": [{"map": settings.output, "path": baked.path,
+                                                   "role": "data" if settings.output == "displacement" else "color",
+                                                   "width": baked.width, "height": baked.height,
+                                                   "channels": list(baked.channels), "metadata": {}}]}
+        click.echo(_json([one], baked.engine))
     if baked is not None and baked.constant is not None and not quiet:
         vals = ", ".join(f"{v:.9g}" for v in baked.constant)
         what = "written as 1x1" if (baked.width, baked.height) == (1, 1) and (width, height) != (1, 1) \
             else "--shrink-constant writes it as 1x1"
         click.echo(f"matc bake: the bake is constant ({vals}); {what}", err=True)
     raise SystemExit(res.exit_status())
+
+
+def _set_json(ts) -> dict:
+    return {"material": ts.material,
+            "maps": [{"map": m.map, "path": m.path, "role": m.role, "width": m.width, "height": m.height,
+                      "channels": list(m.channels), "metadata": dict(m.metadata)} for m in ts.maps]}
+
+
+def _json(sets: list, engine: str) -> str:
+    """Format matc-bake-set, version 1 (matc-bake(1), JSON OUTPUT)."""
+    from matc.display import json_safe
+    return json_safe(json.dumps({"format": "matc-bake-set", "version": 1, "engine": engine, "sets": sets},
+                                indent=2, allow_nan=False))

@@ -11,6 +11,7 @@ Parameter kinds:
   list16 a list of 16 constant numbers
   sig    an expression that may be constant: a constant makes a cheaper
          fragment (min/max's limit: one clamp), else it is a fragment link
+  hex    a #rrggbb literal, its digits read as linear values (k / 255)
 """
 from __future__ import annotations
 
@@ -76,6 +77,8 @@ _falloff = Param("normal_falloff", "num", 0.0, ("falloff",))
 BUILTINS: dict[str, Builtin] = {b.name: b for b in (
     Builtin("rgb", (Param("red", "num", aliases=("r",)), Param("green", "num", aliases=("g",)),
                     Param("blue", "num", aliases=("b",))), "a constant colour (color fragment)"),
+    Builtin("linear", (Param("color", "hex"),),
+            "a #rrggbb literal whose digits are linear values, not sRGB (color fragment)"),
     Builtin("light", (Param("type", "enum:light", "direct_and_ambient"), _falloff,
                       Param("brdf", "node", None), Param("brdf_r", "str", ""),
                       Param("brdf_g", "str", ""), Param("brdf_b", "str", "")),

@@ -24,10 +24,11 @@ matc.semantics.noise.Tiling): per lattice axis whose coordinate is
 ``c + cu u + cv v``, the period is gcd(cu, cv) cells when both are whole
 numbers.  When only one of them is non-zero and it is not whole, the
 coordinate is scaled to the nearest whole number of cells (at least 1) and
-W711 says by how much.  A period that does not divide the lattice's 256 holds
-only inside (-256, 256); where the coordinate leaves that range the period is
-the largest power of two dividing it (W711 again).  Anything else (non-whole
-in both u and v) cannot tile: W710, as for every fragment whose value reaches
+W721 says by how much.  A period that does not divide the lattice's 256 holds
+only inside (-256, 256); where the coordinate leaves that range (or adds a
+periodic term, whose range is not known) the period is the largest power of
+two dividing it (W721 again).  A span that is a multiple of 256 needs no wrap.  Anything else (non-whole
+in both u and v) cannot tile: W720, as for every fragment whose value reaches
 the output Broken.  The bake happens either way.
 """
 from __future__ import annotations
@@ -296,7 +297,7 @@ def _whole(k: float) -> bool:
 class AxisTiling:
     period: int
     scale: float
-    note: Optional[str]             # why the period or the scale is not the plain one (W711)
+    note: Optional[str]             # why the period or the scale is not the plain one (W721)
 
 
 def axis_tiling(a: Affine, axis: str):
@@ -370,13 +371,13 @@ class TilingAnalysis:
     shapes: Mapping[int, tuple]
     #: the noise fragments made periodic: id -> Tiling (the bake context's noise_tiling)
     noise: Mapping[int, Tiling]
-    #: W710 for each fragment that keeps the bake from tiling, W711 for each
+    #: W720 for each fragment that keeps the bake from tiling, W721 for each
     #: noise whose period or scale had to be changed
     diagnostics: tuple[Diagnostic, ...]
 
     @property
     def tiles(self) -> bool:
-        return not any(d.code == "W710" for d in self.diagnostics)
+        return not any(d.code == "W720" for d in self.diagnostics)
 
 
 def _kind(shape) -> str:
@@ -419,7 +420,7 @@ def analyse_tiling(material: Material, root: int, side: str, context) -> TilingA
             if tiling is not None:
                 noise[fid] = tiling
             if why:
-                notes.append(diag("W711", f"{describe(fid, frag, material.ids_written)}: {'; '.join(why)}",
+                notes.append(diag("W721", f"{describe(fid, frag, material.ids_written)}: {'; '.join(why)}",
                                   frag.span))
         elif frag.TYPE == FragmentType.TEXTURE:
             out = (texture_shape(mapping),) * 3
@@ -434,7 +435,7 @@ def analyse_tiling(material: Material, root: int, side: str, context) -> TilingA
     for s in result:
         for fid, why in getattr(s, "causes", ()):
             whys.setdefault(fid, {}).setdefault(why, None)
-    broken = [diag("W710", f"{describe(fid, frags[fid], material.ids_written)} cannot tile: {_reasons(why)}; "
+    broken = [diag("W720", f"{describe(fid, frags[fid], material.ids_written)} cannot tile: {_reasons(why)}; "
                            f"the bake's opposite edges will not meet", frags[fid].span)
               for fid, why in whys.items()]
     return TilingAnalysis(shapes, noise, tuple(broken + notes))

@@ -28,18 +28,15 @@ driver answers and the bake is float32, numpy otherwise.
 
 Outputs: colour bakes have channels R, G, B; a displacement bake is one
 channel Y holding ``(R + G + B) / 3`` (the published text's distance,
-computed as ((R + G) + B) / 3 in the bake's precision).  EXR files are half or
-float, zip-compressed (lossless), with metadata ``matc:source_sha256``,
-``matc:material``, ``matc:version``, ``matc:settings`` (JSON, the engine as
-asked) and ``matc:engine`` (the engine that baked it).  PNG files
-are 8-bit: colour through the sRGB transfer function, displacement linear,
-both clipped to [0, 1], NaN written as 0.
+computed as ((R + G) + B) / 3 in the bake's precision).  How each file
+stores them, and the attributes it carries (``matc:source_sha256``,
+``matc:material``, ``matc:version``, ``matc:settings``, ``matc:engine``, the
+colour space), is matc.runtime.image_files's to decide.
 """
 from __future__ import annotations
 
 import dataclasses
 import functools
-import json
 import os
 import time
 from dataclasses import dataclass
@@ -47,14 +44,13 @@ from typing import Callable, Iterator, Optional
 
 import numpy as np
 
-from matc import __version__
-
 from matc.runtime import engines
-from matc.system.atomic import atomic_path, write_error
+from matc.system.atomic import atomic_path
 from matc.runtime.context import BakeContext
 from matc.diagnostics import MatcError, diag
-from matc.display import display, json_safe
-from matc.runtime.evaluate import evaluate, image_size_problems, plane_points, sample_offsets
+from matc.display import display
+from matc.runtime.image_files import Encoding, ImageWriter, choose_encoding, file_kind, metadata
+from matc.runtime.evaluate import evaluate_roots, image_size_problems, output_root, plane_points, sample_offsets
 from matc.ir.fragments import Material
 
 #: Surface points evaluated at once (a band is this many points, at least one row).
@@ -77,7 +73,10 @@ class BakeSettings:
     height: int = 1024
     samples: int = 1
     precision: str = "float32"
-    format: str = "half"            # EXR pixel type; PNG is always 8-bit
+    format: Optional[str] = None    # pixel type: half or float (None: the file kind's default)
+    bits: Optional[int] = None      # integer files (PNG, TIFF): 8 or 16 (None: the kind's default)
+    compression: Optional[str] = None   # None: the kind's default (image_files.COMPRESSIONS)
+    mipmap: bool = False            # a tiled, mip-mapped texture (.exr; .tx always is)
     engine: str = "numpy"
     shrink_constant: bool = False
     sampling: Optional[object] = None   # matc.runtime.sampling.SamplingChoice when samples were chosen by auto
@@ -88,13 +87,14 @@ class BakeSettings:
         return PRECISIONS[self.precision]
 
     @property
-    def channels(self) -> tuple[str, ...]:
-        return ("Y",) if self.output == "displacement" else ("R", "G", "B")
+    def role(self) -> str:
+        """The map's role (image_files.ROLES): a height is data, linear in every file."""
+        from matc.runtime.maps import map_role
+        return map_role(self.output)
 
     @property
-    def role(self) -> str:
-        """"data" for maps stored linear everywhere (height), else "color"."""
-        return "data" if self.output == "displacement" else "color"
+    def channels(self) -> tuple[str, ...]:
+        return ("Y",) if self.output == "displacement" else ("R", "G", "B")
 
     def to_json(self) -> dict:
         d = dataclasses.asdict(self)
@@ -126,6 +126,33 @@ def _tile(points: dict, start: int, end: int, n: int) -> dict:
     return {k: cut(v) for k, v in points.items()}
 
 
+def evaluate_tiled(material: Material, roots: list, settings: BakeSettings, context: BakeContext,
+                   points: dict) -> list:
+    """``evaluate_roots`` over ``points`` in tiles of BAND_POINTS points, each
+    on its own (so the same values come out whatever the band size)."""
+    total = len(points["u"])
+    if total <= BAND_POINTS:
+        return evaluate_roots(material, roots, points=points, context=context, dtype=settings.dtype)
+    outs = [np.empty((total, 3), dtype=settings.dtype) for _ in roots]
+    for start in range(0, total, BAND_POINTS):
+        end = min(total, start + BAND_POINTS)
+        got = evaluate_roots(material, roots, points=_tile(points, start, end, total), context=context,
+                             dtype=settings.dtype)
+        for out, vals in zip(outs, got):
+            out[start:end] = vals
+    return outs
+
+
+def box_filter(vals: np.ndarray, settings: BakeSettings, rows: tuple[int, int]) -> np.ndarray:
+    """(points, C) values of pixel rows ``rows``, ordered as plane_points orders
+    them, -> (rows, width, C), the mean over each pixel's samples."""
+    n = rows[1] - rows[0]
+    if settings.samples == 1:
+        return vals.reshape(n, settings.width, -1)
+    with np.errstate(all="ignore"):
+        return vals.reshape(n, settings.width, settings.samples, -1).mean(axis=2, dtype=settings.dtype)
+
+
 def numpy_engine(material: Material, settings: BakeSettings, context: BakeContext,
                  rows: tuple[int, int]) -> np.ndarray:
     """The numpy evaluator over pixel rows ``rows``, box-filtered over the
@@ -134,24 +161,8 @@ def numpy_engine(material: Material, settings: BakeSettings, context: BakeContex
     BAND_POINTS points, each on its own, so the same pixels come out."""
     pts = plane_points(settings.width, settings.height, context=context, samples=settings.samples,
                        rows=rows, side=settings.side, dtype=settings.dtype)
-    total = len(pts["u"])
-
-    def values(points):
-        return evaluate(material, settings.output, settings.side, points=points, context=context,
-                        dtype=settings.dtype)
-
-    if total <= BAND_POINTS:
-        vals = values(pts)
-    else:
-        vals = np.empty((total, 3), dtype=settings.dtype)
-        for start in range(0, total, BAND_POINTS):
-            end = min(total, start + BAND_POINTS)
-            vals[start:end] = values(_tile(pts, start, end, total))
-    n = rows[1] - rows[0]
-    if settings.samples == 1:
-        return vals.reshape(n, settings.width, 3)
-    with np.errstate(all="ignore"):
-        return vals.reshape(n, settings.width, settings.samples, 3).mean(axis=2, dtype=settings.dtype)
+    root = output_root(material, settings.output, settings.side)
+    return box_filter(evaluate_tiled(material, [root], settings, context, pts)[0], settings, rows)
 
 
 numpy_engine.thread_safe = True     # bands may run on several threads at once
@@ -221,7 +232,7 @@ def check_settings(settings: BakeSettings) -> None:
     bad = image_size_problems(settings.width, settings.height, settings.samples)
     if settings.precision not in PRECISIONS:
         bad.append(f"precision must be float32 or float64, not '{settings.precision}'")
-    if settings.format not in FORMATS:
+    if settings.format is not None and settings.format not in FORMATS:
         bad.append(f"format must be half or float, not '{settings.format}'")
     if settings.side not in ("front", "back"):
         bad.append(f"side must be front or back, not '{settings.side}'")
@@ -244,10 +255,17 @@ def to_channels(rgb: np.ndarray, settings: BakeSettings) -> np.ndarray:
 
 
 def _workers() -> int:
+    """$MATC_BAKE_THREADS, else 1.  numpy lets go of the GIL only inside each
+    operation, which on a cache-sized band lasts microseconds, less than a
+    waiting thread takes to wake: a second thread mostly waits for the GIL and
+    costs CPU handing it over.  Measured on 2 cores (2048² marble, runs
+    interleaved): 1 thread 0.53 s, 2 threads 0.61 s at a load of 4; 1.18 s and
+    1.65 s at 6; half the plane on a quiet machine, before the evaluator's
+    shortcuts: 0.34 s and 0.52 s."""
     env = os.environ.get("MATC_BAKE_THREADS")
     if env and env.isdigit() and int(env) > 0:
         return int(env)
-    return max(1, min(8, os.cpu_count() or 1))
+    return 1
 
 
 @dataclass
@@ -298,8 +316,8 @@ def bake_bands(material: Material, settings: BakeSettings, context: Optional[Bak
     ``started``: the engine already set up (start_engine), closed here at the
     end; by default the settings' engine.  ``band_points``: points per band
     (default: what the engine prefers).  A thread-safe engine's bands are
-    evaluated on ``threads`` worker threads (default: the CPU count, at most
-    8, or $MATC_BAKE_THREADS); numpy releases the GIL in its loops.  Each
+    evaluated on ``threads`` worker threads (default: $MATC_BAKE_THREADS, else
+    one, see _workers); numpy releases the GIL in its loops.  Each
     band is computed on its own, so the result does not depend on the thread
     count, and at most two bands per thread are in flight, so memory stays
     bounded."""
@@ -378,97 +396,21 @@ class _Constancy:
 # --------------------------------------------------------------------------- files
 
 
-def srgb_encode(x: np.ndarray) -> np.ndarray:
-    """Linear [0, 1] -> sRGB-encoded [0, 1] (IEC 61966-2-1); NaN -> 0."""
-    with np.errstate(all="ignore"):
-        x = np.nan_to_num(np.asarray(x, dtype=np.float64), nan=0.0)
-        x = np.clip(x, 0.0, 1.0)
-        return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
-
-
-def to_png_bytes(px: np.ndarray, settings: BakeSettings) -> np.ndarray:
-    with np.errstate(all="ignore"):
-        if settings.output == "displacement":
-            v = np.clip(np.nan_to_num(px.astype(np.float64), nan=0.0), 0.0, 1.0)
-        else:
-            v = srgb_encode(px)
-        return np.floor(v * 255.0 + 0.5).astype(np.uint8)
-
-
-def file_kind(path: str) -> str:
-    low = path.lower()
-    if low.endswith(".exr"):
-        return "exr"
-    if low.endswith(".png"):
-        return "png"
-    raise MatcError([diag("E901", f"cannot tell the image format of '{path}': the output must end in .exr or .png")])
-
-
-def metadata(material: Material, settings: BakeSettings, context: BakeContext,
-             source_sha256: Optional[str], engine: str = "") -> dict:
-    """The file's attributes; ``engine``: the engine that baked it (settings
-    hold the one asked for, which may be auto)."""
-    return {
-        "Software": f"matc {__version__}",
-        "matc:version": __version__,
-        "matc:material": material.name,
-        "matc:source_sha256": source_sha256 or "",
-        "matc:settings": json_safe(json.dumps({**settings.to_json(), "context": context.to_json()}, sort_keys=True)),
-        "matc:engine": engine or settings.engine,
-        **({"matc:samples_auto": json.dumps(settings.sampling.to_json(), sort_keys=True)}
-           if settings.sampling is not None else {}),
-    }
-
-
-def _spec(kind, settings, width, height, meta):
-    import OpenImageIO as oiio
-    if kind == "png":
-        fmt = oiio.UINT8
-    else:
-        fmt = oiio.HALF if settings.format == "half" else oiio.FLOAT
-    spec = oiio.ImageSpec(width, height, len(settings.channels), fmt)
-    spec.channelnames = settings.channels
-    if kind == "exr":
-        spec.attribute("compression", "zip")
-    else:
-        spec.attribute("oiio:ColorSpace", "sRGB" if settings.output != "displacement" else "linear")
-    for k, v in meta.items():
-        spec.attribute(k, v)
-    spec.attribute("DateTime", "")      # OpenImageIO would stamp the time: bakes are deterministic
-    return spec
-
-
-class _Writer:
-    """Scanlines into ``tmp`` (the temporary file); errors name ``path``, the output."""
-
-    def __init__(self, tmp, path, kind, settings, width, height, meta):
-        import OpenImageIO as oiio
-        self.kind, self.settings, self.path = kind, settings, path
-        self.out = oiio.ImageOutput.create(tmp)
-        if self.out is None or not self.out.open(tmp, _spec(kind, settings, width, height, meta)):
-            msg = (self.out.geterror() if self.out is not None else oiio.geterror()) or "unknown error"
-            raise write_error(path, msg.strip())
-
-    def write(self, y0, y1, px):
-        data = to_png_bytes(px, self.settings) if self.kind == "png" else \
-            np.ascontiguousarray(px, dtype=np.float32)
-        if not self.out.write_scanlines(y0, y1, 0, data):
-            raise write_error(self.path, f"cannot write scanlines: {self.out.geterror().strip()}")
-
-    def close(self):
-        if not self.out.close():
-            raise write_error(self.path, f"cannot finish the image: {self.out.geterror().strip()}")
+def encoding_of(settings: BakeSettings, kind: str) -> Encoding:
+    """The encoding of a ``kind`` file of this bake (image_files.choose_encoding)."""
+    return choose_encoding(kind, settings.role, bits=settings.bits, pixel_type=settings.format,
+                           compression=settings.compression, mipmap=settings.mipmap)
 
 
 class _Behind:
-    """A _Writer fed from a thread of its own: bands are handed over in order
+    """An ImageWriter fed from a thread of its own: bands are handed over in order
     and written while the engine computes the next ones (the GL engine's
     dispatch blocks the calling thread, so writing there would leave the
     write's CPU time serial; OpenImageIO releases the GIL while it encodes).
     At most ``depth`` bands wait, so memory stays bounded.  The writer's
     error is raised on the calling thread, at the next band or at finish."""
 
-    def __init__(self, writer: _Writer, depth: int = 2):
+    def __init__(self, writer: ImageWriter, depth: int = 2):
         import queue
         import threading
         self.writer = writer
@@ -513,7 +455,7 @@ class _Behind:
 def bake_to_file(material: Material, settings: BakeSettings, path: str, context: Optional[BakeContext] = None,
                  *, source_sha256: Optional[str] = None, progress: Optional[Callable[[int, int], None]] = None,
                  band_points: Optional[int] = None, bands: Optional[tuple] = None) -> BakeResult:
-    """Bake to ``path`` (.exr or .png), atomically.  ``progress(rows_done,
+    """Bake to ``path`` (image_files.KINDS), atomically.  ``progress(rows_done,
     rows_total)`` is called, on the calling thread, after each band is
     evaluated (its write may still be under way).  With ``settings.shrink_constant``
     a bake whose pixels are all equal is written as 1 x 1.  ``bands``: (the
@@ -521,7 +463,7 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
     yields them) computed elsewhere (matc build on a cluster) to write here."""
     context = context or BakeContext()
     check_settings(settings)
-    kind = file_kind(path)
+    encoding = encoding_of(settings, file_kind(path))
     t0 = time.perf_counter()
     if bands is None:
         eng = start_engine(material, settings, context)
@@ -540,7 +482,7 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
     # file goes on any exception and on SIGTERM, SIGINT and SIGHUP.
     try:
         with atomic_path(path) as tmp:
-            w = _Writer(tmp, path, kind, settings, settings.width, settings.height, meta)
+            w = ImageWriter(tmp, path, encoding, settings.channels, settings.width, settings.height, meta)
             behind = _Behind(w)
             try:
                 for y0, y1, px in computed:
@@ -551,15 +493,15 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
                 behind.finish()
             except BaseException:
                 behind.abandon()
-                w.out.close()       # the file is discarded; its own errors do not matter
+                w.abandon()         # the file is discarded; its own errors do not matter
                 raise
             w.close()
             value = const.value()
             width, height = settings.width, settings.height
             if value is not None and settings.shrink_constant and (width, height) != (1, 1):
                 width = height = 1
-                w = _Writer(tmp, path, kind, settings, 1, 1, {**meta, "matc:shrunk_from":
-                                                              f"{settings.width}x{settings.height}"})
+                w = ImageWriter(tmp, path, encoding, settings.channels, 1, 1,
+                                {**meta, "matc:shrunk_from": f"{settings.width}x{settings.height}"})
                 w.write(0, 1, np.asarray(value, dtype=settings.dtype).reshape(1, 1, -1))
                 w.close()
     finally:

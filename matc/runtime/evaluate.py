@@ -4,6 +4,8 @@ API (stable; ``matc bake``, ``matc preview`` and ``matc bench`` build on it)::
 
     evaluate(material, output="color", side="front", *, points, context,
              dtype=np.float32) -> np.ndarray            # shape (N, 3), dtype
+    evaluate_roots(material, roots, *, points, context, dtype) -> [np.ndarray]
+                                                        # several fragments, one walk
     plane_points(width, height, *, context, samples=1, rows=None,
                  side="front", dtype=np.float32) -> dict  # points of a bake plane
     check_context(material, output, side, context, points=None) -> list[Diagnostic]
@@ -43,8 +45,10 @@ environment, each rounded once to float32.
 All numpy floating-point warnings are silenced: IEEE results (inf, NaN) are
 the documented values, see matc-language(7), section SEMANTICS.
 
-``evaluate`` keeps no state between calls (images are cached by path and
-mtime), so bands may be evaluated on several threads at once.  For a surface
+``evaluate`` keeps no state between calls but caches (images by path and
+mtime; the evaluation plan, made once per material, output, side, context and
+dtype, which every band of a bake shares), so bands may be evaluated on
+several threads at once.  For a surface
 other than the bake plane (``matc preview``'s sphere), build the points
 yourself: ``{"u", "v", "position", "normal", "eye", "view"}`` plus any
 ``"layer:NAME"``; ``plane_points`` computes its u and v in float64 and rounds
@@ -107,9 +111,10 @@ class Image:
 
 
 def srgb_to_linear(c):
-    c = np.asarray(c, dtype=np.float32)
-    return np.where(c <= 0.04045, c / np.float32(12.92),
-                    ((c + np.float32(0.055)) / np.float32(1.055)) ** np.float32(2.4)).astype(np.float32)
+    """The sRGB decoding curve, in float64 rounded once to float32 (numpy's
+    float32 power differs in the last bit between CPUs)."""
+    c = np.asarray(c, dtype=np.float32).astype(np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
 
 
 _IMAGES: dict = {}
@@ -210,12 +215,13 @@ _ENV_READERS = (Light, Reflection, Transparency)
 
 
 def check_context(material: Material, output: str, side: str, context: BakeContext,
-                  points: Optional[Mapping] = None) -> list[Diagnostic]:
-    """What the context lacks for this output side: every layer, bitmap and
-    bitmap layer it reads that is not there (E700), unreadable images (E703)."""
+                  points: Optional[Mapping] = None, root: Optional[int] = None) -> list[Diagnostic]:
+    """What the context lacks for this output side (or for fragment ``root``):
+    every layer, bitmap and bitmap layer it reads that is not there (E700),
+    unreadable images (E703)."""
     diags: list[Diagnostic] = []
     try:
-        root = output_root(material, output, side)
+        root = output_root(material, output, side) if root is None else root
         order = needed(material, root, context)
     except MatcError as e:
         return list(e.diagnostics)
@@ -390,13 +396,14 @@ class _Evaluator(NoiseMath):
         """The image's irradiance coefficients, in float64, each rounded once."""
         return tuple(self.cvec(k) for k in image_irradiance(load_image(self.ctx.environment.file or "")))
 
-    @staticmethod
-    def atan2(y, x):
-        return np.arctan2(y, x)
+    # atan2 and asin (an image environment's look-up) are taken in float64 and
+    # rounded once: numpy's float32 loops for them differ in the last bit
+    # between CPUs (AVX-512 against baseline SIMD), and a picture must not.
+    def atan2(self, y, x):
+        return np.arctan2(np.asarray(y, np.float64), np.asarray(x, np.float64)).astype(self.dt)
 
-    @staticmethod
-    def asin(x):
-        return np.arcsin(x)
+    def asin(self, x):
+        return np.arcsin(np.asarray(x, np.float64)).astype(self.dt)
 
     @staticmethod
     def image_size(img: Image):
@@ -440,39 +447,99 @@ class _Evaluator(NoiseMath):
         return tuple(self.arr(c) if isinstance(c, float) else c for c in out)
 
 
+@dataclass(frozen=True)
+class _Step:
+    fid: int
+    frag: Fragment
+    constant: Optional[tuple]       # the folder's value in the evaluation dtype, or None
+    frees: tuple                    # the values nobody reads after this step
+
+
+_PLANS: dict = {}   # (id(material), id(context), roots, dtype) -> (material, context, steps)
+
+
+def _plan(material: Material, roots: tuple, context: BakeContext, dt) -> tuple:
+    """The steps of an evaluation of fragments ``roots``: the fragments they
+    need in order (each once, whichever roots need it), each with its
+    constant (-O0 shows what -O1 shows) and the values to free after it (never
+    a root's).  The same for every band of a bake, so it is made once per
+    material, roots, context and dtype (kept for the last few; the key's
+    objects are held, so their ids stay theirs)."""
+    key = (id(material), id(context), roots, dt)
+    got = _PLANS.get(key)
+    if got is not None and got[0] is material and got[1] is context:
+        return got[2]
+    order: list[int] = []
+    seen: set = set()
+    for root in roots:          # each list has inputs first, so their union does too
+        for fid in needed(material, root, context):
+            if fid not in seen:
+                seen.add(fid)
+                order.append(fid)
+    frags = material.fragments
+    last_reader: dict[int, int] = {}
+    for fid in order:
+        for r in reads(frags[fid], fid, context):
+            last_reader[r] = fid
+    frees: dict[int, list] = {}
+    for r, fid in last_reader.items():
+        if r not in roots:
+            frees.setdefault(fid, []).append(r)
+    consts = constant_values(material)
+    steps = tuple(_Step(fid, frags[fid], _rounded(consts[fid], dt) if fid in consts else None,
+                        tuple(frees.get(fid, ()))) for fid in order)
+    if len(_PLANS) >= 8:
+        _PLANS.clear()
+    _PLANS[key] = (material, context, steps)
+    return steps
+
+
+def _rounded(values: tuple, dt) -> tuple:
+    """A constant triple in ``dt``, rounded once; channels of the same bits are
+    one object, so that matc.semantics.xp.channelwise computes a grey input's
+    channels once."""
+    with np.errstate(all="ignore"):
+        rounded = [dt.type(x) for x in values]
+    first: dict = {}
+    return tuple(first.setdefault(x.tobytes(), x) for x in rounded)
+
+
 def evaluate(material: Material, output: str = "color", side: str = "front", *, points: Mapping,
              context: Optional[BakeContext] = None, dtype=np.float32) -> np.ndarray:
     """The value of ``material``'s ``output`` on ``side`` at every point: an
     (N, 3) array of ``dtype``.  Raises MatcError (E700 missing layer/bitmap,
     E701 no such output or side, E703 unreadable image)."""
+    return evaluate_roots(material, [output_root(material, output, side)], points=points, context=context,
+                          dtype=dtype)[0]
+
+
+def evaluate_roots(material: Material, roots, *, points: Mapping, context: Optional[BakeContext] = None,
+                   dtype=np.float32) -> list:
+    """The values of fragments ``roots`` at every point, one (N, 3) array each,
+    from ONE walk of the graph: a fragment that several roots need is computed
+    once (a texture set's maps share their subgraphs this way)."""
     context = context or BakeContext()
     dt = np.dtype(dtype)
     if dt not in (np.dtype(np.float32), np.dtype(np.float64)):
         raise MatcError([diag("E901", f"precision must be float32 or float64, not {dt}")])
     n = len(np.atleast_1d(points["u"]))
-    root = output_root(material, output, side)
-    order = needed(material, root, context)
-    users: dict[int, int] = {}
-    frags = material.fragments
-    for fid in order:
-        for r in reads(frags[fid], fid, context):
-            users[r] = users.get(r, 0) + 1
+    roots = tuple(roots)
+    steps = _plan(material, roots, context, dt)
     ev = _Evaluator(material, points, context, dt)
-    consts = constant_values(material)
     vals: dict[int, tuple] = {}
     with np.errstate(all="ignore"):
-        for fid in order:
-            frag = frags[fid]
-            # what the folder computes (float64), rounded once: -O0 shows what -O1 shows
-            vals[fid] = ev.cvec(consts[fid]) if fid in consts else ev.fragment(fid, frag, vals)
-            for r in reads(frag, fid, context):     # free what nobody reads any more
-                users[r] -= 1
-                if users[r] == 0 and r != root:
-                    del vals[r]
-        out = np.empty((n, 3), dtype=dt)
-        for i, c in enumerate(vals[root]):
-            out[:, i] = c
-    return out
+        for step in steps:
+            c = step.constant
+            vals[step.fid] = c if c is not None else ev.fragment(step.fid, step.frag, vals)
+            for r in step.frees:        # free what nobody reads any more
+                del vals[r]
+        outs = []
+        for root in roots:
+            out = np.empty((n, 3), dtype=dt)
+            for i, c in enumerate(vals[root]):
+                out[:, i] = c
+            outs.append(out)
+    return outs
 
 
 # --------------------------------------------------------------------------- bake plane
@@ -537,6 +604,13 @@ def plane_points(width: int, height: int, *, context: Optional[BakeContext] = No
         nr = y1 - y0
         u = np.broadcast_to(xs[None, :, None, :], (nr, width, k, k)).reshape(-1).astype(dt)
         v = np.broadcast_to(1.0 - ys[:, None, :, None], (nr, width, k, k)).reshape(-1).astype(dt)
+    return surface_points(u, v, context=context, side=side, dtype=dt)
+
+
+def surface_points(u: np.ndarray, v: np.ndarray, *, context: BakeContext, side: str = "front",
+                   dtype=np.float32) -> dict:
+    """The bake plane's points at coordinates ``u``, ``v`` (arrays of ``dtype``)."""
+    dt = np.dtype(dtype)
     normal, eye, view = bake_directions(context, side)
     zero = dt.type(0.0)
     return {"u": u, "v": v, "position": (u, v, zero),

@@ -79,9 +79,17 @@ def _point_tables(dtype):
     return got
 
 
+def _at(table, index, out=None):
+    """``table[index]`` (into ``out``, of index's shape, where given) for indices
+    in range by construction (every hash here is masked or bounded by its
+    table): ``take``'s wrap mode leaves such an index as it is and skips the
+    bounds check's error path, a quarter faster than indexing."""
+    return table.take(index, mode="wrap", out=out)
+
+
 def hash3(i, j, k):
     """Perlin's lattice hash of integer cells (arrays of ints in 0..255, any shape)."""
-    return _PERM[(_PERM[(_PERM[i & 255] + j) & 255] + k) & 255]
+    return _at(_PERM, _at(_PERM, _at(_PERM, i & 255) + j & 255) + k & 255)
 
 
 def _lattice(c):
@@ -130,8 +138,8 @@ def _finish(value, finite, dtype):
 # of corner (i+di, j+dj, k+dk) is P[P[P[i+di]+j+dj]+k+dk]; with P2 (the table
 # twice) and P2 shifted by one, no index needs a mask or an addition of 1.  A
 # constant z (noise over a plane: the bake's uv mapping) makes the last two
-# look-ups and the z term a function of the row hash alone: 512-entry tables,
-# built per call, replace two of the three gathers a corner would cost.
+# look-ups and the z term a function of the row hash alone: 511-entry tables,
+# made once per z, replace two of the three gathers a corner would cost.
 _PERM2_NEXT = np.concatenate([_PERM2[1:], _PERM2[:1]])     # [n] == _PERM2[n + 1]
 
 
@@ -171,9 +179,24 @@ def _lerp_into(t, a, b):
     return b
 
 
+_PLANE_TABLES: dict = {}
+
+
 def _plane_tables(zi, zf, dtype):
     """For a constant z: per row hash n (P[xi] + yi, plus dj) and dk, the corner's
-    x and y gradients and its z term gz * (zf - dk), as 512-entry tables."""
+    x and y gradients and its z term gz * (zf - dk), as 512-entry tables.  A
+    bake's plane has one z in every band: made once (keyed by zf's bits, so
+    -0.0 keeps its own)."""
+    key = (zi, dtype, zf.tobytes())
+    got = _PLANE_TABLES.get(key)
+    if got is None:
+        if len(_PLANE_TABLES) >= 64:
+            _PLANE_TABLES.clear()
+        got = _PLANE_TABLES[key] = _make_plane_tables(zi, zf, dtype)
+    return got
+
+
+def _make_plane_tables(zi, zf, dtype):
     gx, gy, gz = _grad_tables(dtype)
     n = np.arange(2 * PERIOD - 1)
     out = {}
@@ -191,11 +214,19 @@ def _cells(c):
     return f.astype(np.intp), c - f
 
 
+def _wrapped_cells(c, period: int, steps) -> dict:
+    """{d: wrap_cell(c + d, period)} for each step d; for a power of two, the
+    same cells by a mask (two's complement), which numpy does faster than %."""
+    if period & (period - 1) == 0:
+        return {d: (c + d) & (period - 1) for d in steps}
+    return {d: wrap_cell(c + d, period) for d in steps}
+
+
 def _perlin_tiled(x, y, z, period, dtype) -> np.ndarray:
     """Perlin noise whose corner cells repeat with ``period`` (per axis)."""
     x, y, z, finite = _prepare(x, y, z, dtype)
     (cx, xf), (cy, yf), (cz, zf) = _cells(x), _cells(y), _cells(z)
-    cells = [tuple(wrap_cell(c + d, p) for d in (0, 1)) for c, p in zip((cx, cy, cz), period)]
+    cells = [_wrapped_cells(c, p, (0, 1)) for c, p in zip((cx, cy, cz), period)]
     u, v, w = _fade_fast(xf), _fade_fast(yf), _fade_fast(zf)
     one = dtype.type(1)
     fracs = ((xf, xf - one), (yf, yf - one), (zf, zf - one))
@@ -213,6 +244,19 @@ def _perlin_tiled(x, y, z, period, dtype) -> np.ndarray:
     return _finish(n, finite, dtype)
 
 
+_SOLID_TABLES: dict = {}
+
+
+def _solid_tables(dtype):
+    """For a z that varies: per dk and axis, the gradient of P2[n + dk] for
+    each n (512 entries), made once per dtype."""
+    got = _SOLID_TABLES.get(dtype)
+    if got is None:
+        grads = _grad_tables(dtype)
+        got = _SOLID_TABLES[dtype] = (tuple(g[_PERM2] for g in grads), tuple(g[_PERM2_NEXT] for g in grads))
+    return got
+
+
 def perlin(x, y, z, dtype=np.float64, period: tuple = UNTILED) -> np.ndarray:
     """Improved Perlin noise in [-1, 1] (NaN where a coordinate is not finite)."""
     dtype = np.dtype(dtype)
@@ -222,37 +266,40 @@ def perlin(x, y, z, dtype=np.float64, period: tuple = UNTILED) -> np.ndarray:
     with np.errstate(all="ignore"):
         x, y, z = (np.asarray(c, dtype=dtype) for c in (x, y, z))
         shape = np.broadcast_shapes(x.shape, y.shape, z.shape)
-        x, y = np.broadcast_to(x, shape), np.broadcast_to(y, shape)
-        if z.ndim:
+        x, y = (c if c.shape == shape else np.broadcast_to(c, shape) for c in (x, y))
+        if z.ndim and z.shape != shape:
             z = np.broadcast_to(z, shape)
         x, y, z, finite = _wrapped((x, y, z), dtype)
         (xi, xf), (yi, yf), (zi, zf) = _fraction(x), _fraction(y), _fraction(z)
         u, v, w = _fade_fast(xf), _fade_fast(yf), _fade_fast(zf)
         one = dtype.type(1)
         P, P_next = _PERM2, _PERM2_NEXT
-        a = P[xi]
+        a = _at(P, xi)
         a += yi
-        b = P_next[xi]
+        b = _at(P_next, xi)
         b += yi
         xs = (xf, xf - one)
         ys = (yf, yf - one)
+        del xi, yi
+        # one scratch array for every corner's second and third terms: it stays
+        # in the core's cache, where a new temporary each time would not
+        scratch = np.empty(shape, dtype) if shape else None
         if np.ndim(zf) == 0:
             tables, row = _plane_tables(int(zi), zf, dtype), (a, b)
 
             def corner(di, dj, dk):
                 gx, gy, gz_term = tables[dj, dk]
                 r = row[di]
-                t = gx[r]
+                t = _at(gx, r)
                 t *= xs[di]
-                s = gy[r]
+                s = _at(gy, r, scratch)
                 s *= ys[dj]
                 t += s
-                t += gz_term[r]
+                t += _at(gz_term, r, scratch)
                 return t
         else:
-            grads = _grad_tables(dtype)
-            g_at = (tuple(g[P] for g in grads), tuple(g[P_next] for g in grads))   # [dk][axis][n]
-            rows = {(0, 0): P[a], (0, 1): P_next[a], (1, 0): P[b], (1, 1): P_next[b]}
+            g_at = _solid_tables(dtype)
+            rows = {(0, 0): _at(P, a), (0, 1): _at(P_next, a), (1, 0): _at(P, b), (1, 1): _at(P_next, b)}
             for r in rows.values():
                 r += zi
             zs = (zf, zf - one)
@@ -260,12 +307,12 @@ def perlin(x, y, z, dtype=np.float64, period: tuple = UNTILED) -> np.ndarray:
             def corner(di, dj, dk):
                 r = rows[di, dj]
                 gx, gy, gz = g_at[dk]
-                t = gx[r]
+                t = _at(gx, r)
                 t *= xs[di]
-                s = gy[r]
+                s = _at(gy, r, scratch)
                 s *= ys[dj]
                 t += s
-                s = gz[r]
+                s = _at(gz, r, scratch)
                 s *= zs[dk]
                 t += s
                 return t
@@ -285,8 +332,7 @@ def point(x, y, z, dtype=np.float64, period: tuple = UNTILED) -> np.ndarray:
     with np.errstate(all="ignore"):
         x, y, z, finite = _prepare(x, y, z, dtype)
         (cx, xf), (cy, yf), (cz, zf) = _cells(x), _cells(y), _cells(z)
-        xi, yi, zi = ({d: wrap_cell(c + d, p) for d in (-1, 0, 1)}
-                      for c, p in zip((cx, cy, cz), tuple(period)))
+        xi, yi, zi = (_wrapped_cells(c, p, (-1, 0, 1)) for c, p in zip((cx, cy, cz), tuple(period)))
         jx, jy, jz, cellv = _point_tables(dtype)
         best = np.full(x.shape, np.inf, dtype=dtype)
         value = np.zeros(x.shape, dtype=dtype)
@@ -294,13 +340,13 @@ def point(x, y, z, dtype=np.float64, period: tuple = UNTILED) -> np.ndarray:
             for dj in (-1, 0, 1):
                 for di in (-1, 0, 1):
                     h = hash3(xi[di], yi[dj], zi[dk])
-                    dx = (dtype.type(di) + jx[h]) - xf
-                    dy = (dtype.type(dj) + jy[h]) - yf
-                    dz = (dtype.type(dk) + jz[h]) - zf
+                    dx = (dtype.type(di) + _at(jx, h)) - xf
+                    dy = (dtype.type(dj) + _at(jy, h)) - yf
+                    dz = (dtype.type(dk) + _at(jz, h)) - zf
                     d = dx * dx + dy * dy + dz * dz
                     closer = d < best
                     best = np.where(closer, d, best)
-                    value = np.where(closer, cellv[h], value)
+                    value = np.where(closer, _at(cellv, h), value)
         return _finish(np.clip(value, dtype.type(0), dtype.type(1)), finite, dtype)
 
 

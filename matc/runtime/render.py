@@ -195,8 +195,8 @@ class BakeJob:
 
 def tile_context(material, settings, context, diags: list):
     """``context`` with the bake plane wrapped for ``material``'s output side:
-    its noise made periodic (matc.passes.tiling); W710 for what cannot tile and
-    W711 for what was adjusted go into ``diags``."""
+    its noise made periodic (matc.passes.tiling); W720 for what cannot tile and
+    W721 for what was adjusted go into ``diags``."""
     from matc.passes.tiling import analyse_tiling
     from matc.runtime.evaluate import output_root
     found = analyse_tiling(material, output_root(material, settings.output, settings.side), settings.side,
@@ -240,12 +240,15 @@ def prepare_bake(source, out: Optional[str] = None, *, settings=None, material: 
             ch["view"] = ctxmod.normalize(ctxmod.parse_numbers(view, 3, "--view"), "view direction")
         ctx = ctx.replace(**ch)
 
-        from matc.runtime.bake import check_settings, file_kind
+        from matc.runtime.bake import check_settings, encoding_of
+        from matc.runtime.image_files import file_kind
         from matc.runtime.evaluate import check_context
         from matc.runtime.sampling import AUTO
         auto = settings.samples == AUTO
         check_settings(dataclasses.replace(settings, samples=1) if auto else settings)
         kind = file_kind(out) if out is not None else None
+        if kind is not None:
+            encoding_of(settings, kind)             # a format/option combination that makes no sense
         missing = check_context(mat, settings.output, settings.side, ctx)
         if missing:
             got.diagnostics.extend(missing)
@@ -265,7 +268,8 @@ def choose_samples(material, settings, context, kind: Optional[str]):
     """``settings`` with samples chosen by measurement for a file of ``kind``
     (matc.runtime.sampling; None: a bake to memory)."""
     from matc.runtime import sampling
-    choice = sampling.choose_samples(material, settings, context, sampling.encoding_for(kind, role=settings.role))
+    enc = sampling.encoding_for(kind, settings.bits, role=settings.role, pixel_type=settings.format)
+    choice = sampling.choose_samples(material, settings, context, enc)
     return dataclasses.replace(settings, samples=choice.samples, sampling=choice)
 
 
@@ -274,7 +278,7 @@ def bake_texture(source, out: Optional[str] = None, *, settings=None, material: 
                  view: Optional[str] = None, input_format: Optional[str] = None,
                  progress: Optional[Callable[[str, int, int], None]] = None) -> Baked:
     """Bake ``source``'s material (matc.runtime.bake.BakeSettings ``settings``) over the
-    bake plane: to ``out`` (.exr or .png, atomically) or, when ``out`` is None,
+    bake plane: to ``out`` (.exr, .png, .tif or .tx, atomically) or, when ``out`` is None,
     to ``Baked.pixels``.  ``normal`` and ``view`` are X,Y,Z specs of the
     plane's normal and the direction to the viewer.  ``progress(material,
     rows_done, rows_total)`` is called after each band of a file bake."""

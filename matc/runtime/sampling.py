@@ -23,6 +23,8 @@ instead of guessing:
   contrast at any k: only more samples reduce it, slowly).
 
 A material whose output folds to a constant needs one sample and no probe.
+A texture set takes, per material, the largest count any of its maps needs
+(a normal map is judged by the displacement it differentiates).
 The probe evaluates with the numpy evaluator whatever engine bakes.
 """
 from __future__ import annotations
@@ -100,11 +102,13 @@ class Encoding:
         return 2.0 ** (np.floor(np.log2(mag)) - 10)
 
 
-def encoding_for(kind: Optional[str], bits: Optional[int] = None, role: str = "color") -> Encoding:
-    """The encoding of a file of ``kind`` ("png", "tif", "exr", ...; None: a
+def encoding_for(kind: Optional[str], bits: Optional[int] = None, role: str = "color",
+                 pixel_type: Optional[str] = None) -> Encoding:
+    """The encoding of a file of ``kind`` ("png", "tif", "exr", "tx"; None: a
     bake to memory, judged as a half EXR) with ``bits`` per channel (integer
-    formats; default 8 for PNG, 16 otherwise) for a map of ``role``."""
-    if kind in (None, "exr", "tx"):
+    formats; default 8 for PNG, 16 for TIFF) or a float ``pixel_type`` (a
+    float TIFF), for a map of ``role``."""
+    if kind in (None, "exr", "tx") or (kind == "tif" and pixel_type is not None):
         return Encoding("half", False)
     if bits is None:
         bits = 8 if kind == "png" else 16
@@ -132,21 +136,25 @@ def probe_pixels(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
     return idx % width, idx // width
 
 
-def probe(material, settings, context, samples: int, pixels) -> np.ndarray:
-    """The probe pixels baked at ``samples``, in the file's channels, flat."""
+def probe(material, settings, context, samples: int, pixels, root: Optional[int] = None) -> np.ndarray:
+    """The probe pixels baked at ``samples``, in the file's channels, flat
+    (``root``: that fragment's colour instead of the settings' output)."""
     from matc.runtime.bake import BAND_POINTS, to_channels
-    from matc.runtime.evaluate import evaluate, plane_points
+    from matc.runtime.evaluate import evaluate, evaluate_roots, plane_points
     cols, rows = pixels
     step = max(1, BAND_POINTS // samples)
     out = []
     for a in range(0, len(cols), step):
         pts = plane_points(settings.width, settings.height, context=context, samples=samples, side=settings.side,
                            dtype=settings.dtype, pixels=(cols[a:a + step], rows[a:a + step]))
-        vals = evaluate(material, settings.output, settings.side, points=pts, context=context,
-                        dtype=settings.dtype)
+        if root is None:
+            vals = evaluate(material, settings.output, settings.side, points=pts, context=context,
+                            dtype=settings.dtype)
+        else:
+            vals = evaluate_roots(material, [root], points=pts, context=context, dtype=settings.dtype)[0]
         with np.errstate(all="ignore"):
             px = vals.reshape(1, -1, samples, 3).mean(axis=2, dtype=settings.dtype)
-        out.append(to_channels(px, settings).reshape(-1))
+        out.append((to_channels(px, settings) if root is None else px).reshape(-1))
     return np.concatenate(out)
 
 
@@ -165,23 +173,24 @@ def error_steps(got: np.ndarray, reference: np.ndarray, encoding: Encoding) -> t
     return float(steps.max()), float(diff.max())
 
 
-def choose_samples(material, settings, context, encoding: Encoding) -> SamplingChoice:
+def choose_samples(material, settings, context, encoding: Encoding, root: Optional[int] = None) -> SamplingChoice:
     """The smallest of CANDIDATES whose measured error is below half a step
     of ``encoding`` (see the module docstring).  ``settings.samples`` is
-    ignored; the rest of ``settings`` is the bake's."""
+    ignored; the rest of ``settings`` is the bake's.  ``root``: measure that
+    fragment (a map of a texture set) instead of the settings' output."""
     from matc.runtime.evaluate import constant_values, output_root
-    root = output_root(material, settings.output, settings.side)
-    if root in constant_values(material):
+    fid = output_root(material, settings.output, settings.side) if root is None else root
+    if fid in constant_values(material):
         return SamplingChoice(1, 0.0, 0.0, encoding.target, REFERENCE_SAMPLES, 0, True, ((1, 0.0),))
     from matc.runtime.evaluate import image_size_problems
     # a row of a wide bake holds at most MAX_ROW_SAMPLES samples: fewer counts are open to it
     counts = [n for n in CANDIDATES if not image_size_problems(settings.width, settings.height, n)] or [1]
     pixels = probe_pixels(settings.width, settings.height)
-    reference = probe(material, settings, context, REFERENCE_SAMPLES, pixels)
+    reference = probe(material, settings, context, REFERENCE_SAMPLES, pixels, root)
     probed = len(pixels[0])
     tried = []
     for n in counts:
-        steps, err = error_steps(probe(material, settings, context, n, pixels), reference, encoding)
+        steps, err = error_steps(probe(material, settings, context, n, pixels, root), reference, encoding)
         tried.append((n, steps))
         if steps < 0.5:
             return SamplingChoice(n, steps, err, encoding.target, REFERENCE_SAMPLES, probed, True, tuple(tried))

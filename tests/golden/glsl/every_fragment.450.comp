@@ -117,10 +117,12 @@ int matc_hash3(int i, int j, int k)
 
 // noise.wrap_cell: cell i (-512 < i < 512) of an axis repeating every p
 // cells, in [0, p); the left operand of % is kept positive (GLSL leaves % of
-// a negative operand undefined).  p = 256 is the untiled lattice.
+// a negative operand undefined).  p = 256 is the untiled lattice.  A power of
+// two masks instead (the same cell; the period is a literal, so compilers
+// keep one branch), as noise._wrapped_cells does.
 int matc_wrap_cell(int i, int p)
 {
-    return (i + 512 * p) % p;
+    return (p & (p - 1)) == 0 ? i & (p - 1) : (i + 512 * p) % p;
 }
 
 float matc_fade1(float t)
@@ -224,8 +226,8 @@ vec3 matc_every_fragment_color_front(MatcSurface s)
     MATC_PRECISE float s15 = t8.x - s13;
     MATC_PRECISE float s16 = s14 - t8.x;
     bool b17 = s15 <= s16;
-    MATC_PRECISE float s18 = i11 == 0 ? 0.0 : i11 == 1 ? 0.5019608 : 1.0;
-    MATC_PRECISE float s19 = i12 == 0 ? 0.0 : i12 == 1 ? 0.5019608 : 1.0;
+    MATC_PRECISE float s18 = i11 == 0 ? 0.0 : i11 == 1 ? 0.2158605 : 1.0;
+    MATC_PRECISE float s19 = i12 == 0 ? 0.0 : i12 == 1 ? 0.2158605 : 1.0;
     MATC_PRECISE float s20 = b17 ? s18 : s19;
     MATC_PRECISE float s21 = b10 ? s20 : 1.0;
     bool b22 = t8.x >= 1.0;
