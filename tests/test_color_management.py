@@ -299,9 +299,10 @@ def test_lod_fallback_looks_like_its_texture_from_afar(tmp_path):
     sRGB it is #c2bdb6, and path B still looks like path A from afar."""
     from matc.compiler import compile_paths
     from matc.runtime.context import BakeContext
-    from matc.runtime.preview import gallery_bitmaps
-    (m,) = compile_paths([os.path.join(ROOT, "stdlib_materials", "lod.mat")]).program.materials
-    bitmaps = gallery_bitmaps(str(tmp_path))
+    from matc.runtime.render import source_bitmaps
+    lod = os.path.join(ROOT, "stdlib_materials", "lod.mat")
+    (m,) = compile_paths([lod]).program.materials
+    bitmaps = source_bitmaps(lod, None, [m])
     means = {}
     for path in ("a", "b"):
         ctx = BakeContext(bitmaps=bitmaps, alternative=path)

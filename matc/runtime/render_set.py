@@ -19,7 +19,7 @@ from typing import Callable, Optional, Sequence
 from matc.compiler import compile_paths
 from matc.diagnostics import MatcError, Outcome, diag
 from matc.display import display
-from matc.runtime.render import ContextOptions, _scene, _sha256, build_context, vml_bitmaps
+from matc.runtime.render import ContextOptions, _scene, _sha256, build_context, source_bitmaps
 from matc.system.atomic import guard_outputs, write_error
 from matc.system.inputs import source_path
 
@@ -215,7 +215,10 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
             for m in mats:
                 check_packages(packaged[m.name], {k: paths[(m.name, k)] for k in maps_of[m.name]}, conventions,
                                [source_path(source), *options.files(), *got.imports])
-        ctx = build_context(sc, options, options.alternative, base_bitmaps=vml_bitmaps(source, input_format))
+        shipped = source_bitmaps(source, input_format, mats)
+        if pattern is not None:
+            guard_outputs(list(paths.values()), [p for p in shipped.values() if isinstance(p, str)])
+        ctx = build_context(sc, options, options.alternative, base_bitmaps=shipped)
         ch: dict = {}
         if normal:
             ch["normal"] = ctxmod.normalize(ctxmod.parse_numbers(normal, 3, "--normal"), "normal")
