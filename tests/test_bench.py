@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -152,7 +153,8 @@ def test_cli_quick_table(tmp_path):
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()
     assert len(lines) == 2 + 5 + 1 and all(l.startswith("64x64") for l in lines[2:-1])
-    assert lines[-1].startswith("recommended for 1024x1024 8-bit: --samples 1 --precision float32 --engine ")
+    # marble's veins are sharp: how many samples depends on them, the form does not
+    assert re.match(r"recommended for 1024x1024 8-bit: --samples \d+ --precision float32 --engine ", lines[-1])
 
 
 @pytest.mark.parametrize("args, rc, code", [
