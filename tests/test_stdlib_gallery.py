@@ -180,3 +180,23 @@ def test_texture_nodes_are_found_in_every_material():
     (m,) = compile_paths([str(STDLIB / "lod.mat")]).program.materials
     assert bitmap_nodes([m]) == {7}
     assert all(isinstance(f, ir.Fragment) for f in m.fragments.values())
+
+
+def test_matc_build_records_a_shipped_bitmap_and_remakes_when_it_changes(tmp_path):
+    import json
+    from matc.build.plan import build
+    lib = tmp_path / "lib"
+    (lib / "materials" / "bitmaps").mkdir(parents=True)
+    shutil.copy(STDLIB / "checker.mat", lib / "materials" / "checker.mat")
+    shutil.copy(STDLIB / "common.mat", lib / "materials" / "common.mat")
+    shutil.copy(STDLIB / "bitmaps" / "4.png", lib / "materials" / "bitmaps" / "4.png")
+    (lib / "matc.toml").write_text('[build]\nout = "out/{material}_{map}_{size}.{ext}"\n\n[[build.target]]\n'
+                                   'sources = ["materials/checker.mat"]\nmaps = ["color"]\nsizes = ["8"]\n'
+                                   'formats = ["png"]\nsamples = 1\n')
+    assert build(str(lib / "matc.toml"), jobs=1).exit_status() == 0
+    rec = json.loads((lib / "out" / ".matc-build.json").read_text())
+    (entry,) = rec["outputs"].values()
+    assert "materials/bitmaps/4.png" in entry["inputs"]
+    (lib / "materials" / "bitmaps" / "4.png").write_bytes((STDLIB / "bitmaps" / "7.png").read_bytes())
+    plan = build(str(lib / "matc.toml"), dry_run=True)
+    assert {why for _, why in plan.planned} == {"materials/bitmaps/4.png changed"}
