@@ -7,7 +7,8 @@ numpy evaluator in float64 at random surface points of the analysis' surface
 model (u, v in [0, 1], position in [-1, 1]^3, unit normal and eye, a unit
 view facing the viewer),
 every fragment's value lies within its proven range, NaN only where the
-range says it may be NaN.
+range says it may be NaN; in float32 too, its infinities and NaN included,
+its finite values within float32's rounding of the bounds.
 
 Set MATC_RANGE_EXAMPLES for a longer run.
 """
@@ -64,14 +65,18 @@ def probe(material: Material, fid: int) -> Material:
     return material.with_fragments(frags)
 
 
-def assert_within(values: np.ndarray, r: Range, what: str):
+def assert_within(values: np.ndarray, r: Range, what: str, rel: float = 0.0):
+    """Every value in ``r``; ``rel``: finite values may pass a finite end by
+    that much of it (float32 rounds where the bounds are float64's)."""
     for ch, iv in enumerate(r.channels):
-        col = values[:, ch]
+        col = values[:, ch].astype(np.float64)
         nan = np.isnan(col)
         assert iv.may_nan or not nan.any(), f"{what} channel {ch}: NaN outside {r}"
         nums = col[~nan]
-        assert ((nums >= iv.lo) & (nums <= iv.hi)).all(), \
-            f"{what} channel {ch}: {nums[(nums < iv.lo) | (nums > iv.hi)][:4]} outside {r}"
+        lo = iv.lo - rel * (abs(iv.lo) + 1e-30) if math.isfinite(iv.lo) else iv.lo
+        hi = iv.hi + rel * (abs(iv.hi) + 1e-30) if math.isfinite(iv.hi) else iv.hi
+        assert ((nums >= lo) & (nums <= hi)).all(), \
+            f"{what} channel {ch}: {nums[(nums < lo) | (nums > hi)][:4]} outside {r}"
 
 
 @st.composite
@@ -105,11 +110,12 @@ def test_every_value_lies_within_its_range(material, context, seed, with_context
     for fid, frag in material.fragments.items():
         if isinstance(frag, Output):
             continue
-        try:
-            got = evaluate(probe(material, fid), "probe", points=points, context=context, dtype=np.float64)
-        except MatcError:                   # a layer or bitmap layer the scene lacks
-            continue
-        assert_within(got, ranges[fid], f"%{fid} {frag!r}")
+        for dtype, rel in ((np.float64, 0.0), (np.float32, 1e-4)):
+            try:
+                got = evaluate(probe(material, fid), "probe", points=points, context=context, dtype=dtype)
+            except MatcError:                   # a layer or bitmap layer the scene lacks
+                break
+            assert_within(got, ranges[fid], f"%{fid} {frag!r} in {np.dtype(dtype)}", rel)
 
 
 # --------------------------------------------------------------------------- exact cases
@@ -262,3 +268,89 @@ def test_view_faces_the_viewer():
     # a bake looking at the plane from behind its normal sees view.z down to n . v
     v, = ranges_of(View(), context=BakeContext(view=(0.0, 0.6, -0.8)))
     assert v.channels[2].lo == pytest.approx(-0.8)
+
+
+def test_an_analysis_kept_across_a_growing_graph_agrees_with_a_fresh_one():
+    from matc.passes.ranges import RangeAnalysis
+    analysis = RangeAnalysis()
+    frags = {1: UV, 2: Color(red=0.5, green=0.25, blue=2)}
+    asked = []
+    for i in range(3, 400):         # the lowering: add a fragment, ask about it
+        frags[i] = (Blender(type=BlendType.MULTIPLY, data_a=i - 1, data_b=2) if i % 3
+                    else Clamp(min=True, red=1, green=1, blue=1, data=i - 1))
+        asked.append(analysis.range_of(frags, i))
+    fresh = value_ranges(frags)
+    assert asked == [fresh[i] for i in range(3, 400)]
+    # another fragment under an id already asked about is computed again
+    frags[2] = Color(red=1, green=1, blue=1)
+    assert analysis.range_of(frags, 2) == Range.of(Interval(1.0, 1.0))
+
+
+def _write_image(path, pixels):
+    import OpenImageIO as oiio
+    h, w, c = pixels.shape
+    out = oiio.ImageOutput.create(str(path))
+    out.open(str(path), oiio.ImageSpec(w, h, c, "float"))
+    out.write_image(pixels.astype(np.float32))
+    out.close()
+
+
+def test_an_image_environment_and_a_bitmap_file(tmp_path):
+    from matc.ir.fragments import Reflection
+    rng = np.random.default_rng(1)
+    px = rng.uniform(0.5, 4.0, (4, 8, 3)).astype(np.float32)
+    env = tmp_path / "env.exr"
+    _write_image(env, px)
+    ctx = BakeContext(environment=Environment("image", file=str(env)), bitmaps={3: str(env)})
+    frags = {1: Reflection(normal_falloff=0.0), 2: Reflection(normal_falloff=0.5),
+             3: Light(type=LightType.AMBIENT), 4: UV,
+             5: Texture(bitmap=3, layer_r="R", layer_g="G", layer_b="B", mapping=4)}
+    r = value_ranges(frags, ctx)
+    lo, hi = px.reshape(-1, 3).min(axis=0), px.reshape(-1, 3).max(axis=0)
+    for fid in (1, 5):                  # looked up in the image: within its texels
+        for ch in range(3):
+            iv = r[fid].channels[ch]
+            assert not iv.may_nan and iv.lo == pytest.approx(lo[ch]) and iv.hi == pytest.approx(hi[ch])
+    # ambient light, and a blurred reflection's share of it, is the image's
+    # irradiance polynomial (nine coefficients): bounded, never NaN
+    assert all(r[fid].bounded and not r[fid].may_nan for fid in (2, 3))
+    m = Material("m", frags)
+    points = surface_points(7)
+    for fid in (1, 2, 3, 5):
+        assert_within(evaluate(probe(m, fid), "probe", points=points, context=ctx, dtype=np.float64),
+                      r[fid], f"%{fid}")
+
+
+def test_unbounded_origins_name_what_to_bound():
+    from matc.passes.ranges import RangeAnalysis
+    frags = {1: UV, 2: Geometry(layer_r="temp", layer_g="temp", layer_b="temp"), 3: Animation(label="t"),
+             4: Blender(type=BlendType.ADD, data_a=2, data_b=1), 5: Blender(type=BlendType.MULTIPLY, data_a=4, data_b=3),
+             6: Noise(mapping=1), 7: Blender(type=BlendType.DIVIDE, data_a=1, data_b=6),
+             8: Blender(type=BlendType.ADD, data_a=5, data_b=7), 9: Clamp(min=True, red=1, green=1, blue=1, data=6)}
+    a = RangeAnalysis()
+    assert a.unbounded_origins(frags, 8) == [2, 3, 7]     # the layer, the animation, the division
+    assert a.unbounded_origins(frags, 9) == []
+    assert a.unbounded_origins(frags, 42) == []
+
+
+def test_a_context_the_evaluator_refuses_gives_unbounded_not_an_exception():
+    r, = ranges_of(Light(type=LightType.DIRECT), context=BakeContext(lights=(LightSource(vector=(0, 0, 0)),)))
+    assert r == UNBOUNDED
+
+
+def test_the_cosine_of_unit_vectors_stays_in_minus_one_one():
+    from matc.ir.fragments import Volume
+    from matc.runtime.context import normalize
+    ctx = BakeContext(lights=(LightSource("directional", normalize((-0.5, 0.6, 0.65)), (0.8, 0.8, 0.8)),))
+    lit, vol = ranges_of(Light(type=LightType.DIRECT_AND_AMBIENT), Volume(col_r=0.5), context=ctx)
+    # a box of normals would give 0.8 * 1.75 + 0.2: the normal and the light are unit vectors
+    assert lit.channels[0].lo == 0.2 and lit.channels[0].hi == pytest.approx(1.0, abs=1e-5)
+    assert vol.channels[0].hi == pytest.approx(0.8, abs=1e-5)
+
+
+def test_a_sky_is_seen_between_its_ground_and_zenith():
+    from matc.ir.fragments import Reflection, Transparency
+    ctx = BakeContext(environment=Environment("sky", zenith=(0.6, 0.7, 0.9), ground=(0.2, 0.18, 0.15)))
+    refl, trans = ranges_of(Reflection(), Transparency(refraction_index=1.5), context=ctx)
+    for r in (refl, trans):
+        assert r.channels[2].lo == pytest.approx(0.15, abs=1e-5) and r.channels[2].hi == pytest.approx(0.9, abs=1e-5)

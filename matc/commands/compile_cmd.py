@@ -6,7 +6,7 @@ import click
 from matc import api
 from matc.diagnostics import MatcError, Severity, exit_status
 from matc.commands.common import guard_outputs, show, write_file, write_output
-from matc.commands.options import INPUT_KINDS, Renamed, RenamedOptions, color_option, input_kind
+from matc.commands.options import INPUT_KINDS, approx_error_option, Renamed, RenamedOptions, color_option, input_kind
 
 TARGETS = ["bytes", "json"]
 
@@ -26,7 +26,7 @@ def _targets():
 @click.option("-O", "--opt-level", "opt", type=click.IntRange(0, 1), default=1, show_default=True,
               help="0: only check the graph; 1: also prune, fold constants and merge (-O0 / -O1).")
 @click.option("--emit", "emit_what", type=click.Choice(["target", "ir"]), default="target",
-              show_default=True, help="ir: print the graph after each pass instead of the target.")
+              show_default=True, help="ir: print the graph after each pass, with each fragment's value range, instead of the target.")
 @click.option("--node-id", type=click.IntRange(0, 0xFFFFFFFE), default=0, show_default=True,
               help="Node id of the first material node in the byte stream; each further material "
                    "takes the next id.")
@@ -53,15 +53,17 @@ def _targets():
               help="How to read the inputs; auto goes by file extension and content.")
 @click.option("--scene", type=click.Path(dir_okay=False),
               help="A scene file (JSON, see matc-bake(1)): keep only the outputs, sides and alternative "
-                   "paths that scene renders, and check its layers and bitmaps.")
+                   "paths that scene renders, check its layers and bitmaps, and take value ranges from its "
+                   "lights, environment and declared layer ranges.")
 @click.option("-W", "--warnings", "warnings", type=click.Choice(["show", "error"]), default="show",
               show_default=True,
               help="error: treat lint's warnings as errors (exit 1, nothing written), as gcc's -Werror.")
 @click.option("-q", "--quiet", is_flag=True, help="Do not print warnings (errors are always printed).")
+@approx_error_option
 @color_option
 def command(files, target, out, opt, emit_what, node_id, create_node, real64_order, materials,
             input_format, color, glsl_version="450", glsl_form="functions", glsl_output="color",
-            glsl_side="front", interface_out=None, scene=None, warnings="show", quiet=False):
+            glsl_side="front", interface_out=None, scene=None, warnings="show", quiet=False, approx_error=None):
     """Compile material FILEs ("-" reads standard input).
 
     Diagnostics go to standard error: errors, and the warnings matc lint
@@ -74,7 +76,8 @@ def command(files, target, out, opt, emit_what, node_id, create_node, real64_ord
                       input_format=input_kind(input_format), materials=materials, scene=scene, node_id=node_id,
                       create_node=create_node, real64_order=real64_order, glsl_version=glsl_version,
                       glsl_form=glsl_form, glsl_output=glsl_output, glsl_side=glsl_side,
-                      interface=interface_out is not None, warnings_as_errors=warnings == "error")
+                      interface=interface_out is not None, warnings_as_errors=warnings == "error",
+                      approx_error=approx_error)
     show(res.diagnostics, color, Severity.ERROR if quiet else Severity.NOTE)
     if res.stage == "check" and emit_what != "ir":
         n = sum(1 for d in res.diagnostics if d.level >= Severity.ERROR)

@@ -17,14 +17,13 @@ summed (adding zeros is exact), so colour arguments work per channel as in GLSL.
 """
 from __future__ import annotations
 
+import functools
 import math
+import sys
 from dataclasses import dataclass
-from typing import Callable, Mapping, Optional
-
-import numpy as np
+from typing import Mapping, Optional
 
 from matc.diagnostics import Note, diag
-from matc.frontend import fit
 from matc.ir import fragments as ir
 from matc.ir.fragments import BlendType, RampChannel, RampType, Span, fragment_key
 
@@ -42,6 +41,24 @@ RANGE_FREE = frozenset({"step", "smoothstep"})
 RAMP_LOWERED = APPROXIMATED | {"floor", "fract", "mod"} | RANGE_FREE
 
 
+def parse_approx_error(text) -> float:
+    """A target error as the command line and matc.toml write it: a number
+    (0.001, 1e-3) or a fraction (1/1024), above 0 and at most 1; ValueError
+    (saying so) otherwise."""
+    try:
+        if isinstance(text, str) and "/" in text:
+            num, den = text.split("/", 1)
+            value = float(num) / float(den)
+        else:
+            value = float(text)
+    except (ValueError, ZeroDivisionError, TypeError):
+        value = math.nan
+    if isinstance(text, bool) or not (0.0 < value <= 1.0):
+        raise ValueError(f"an approximation error must be a number above 0 and at most 1, such as 1/1024 "
+                         f"or 0.001, not {text!r}")
+    return value
+
+
 @dataclass(frozen=True)
 class Pending:
     """A call lowered to a placeholder: ``fid`` is the placeholder ramp."""
@@ -51,37 +68,14 @@ class Pending:
     span: Optional[Span]
 
 
-Ranges = Mapping[int, tuple]     # fragment id -> ((lo, hi), (lo, hi), (lo, hi))
 
 
 def exact_value(func: str, consts: tuple, x: tuple) -> tuple:
     """The call's value at a constant argument (float64, per channel)."""
+    import numpy as np
+    from matc.frontend.fit import curve_for
     with np.errstate(all="ignore"):
-        return tuple(float(_curve(func, consts[c]).f(np.float64(x[c]))) for c in range(3))
-
-
-def _curve(func: str, k: tuple) -> fit.Curve:
-    if func == "sin":
-        return fit.sin_curve()
-    if func == "cos":
-        return fit.cos_curve()
-    if func == "pow":
-        return fit.pow_curve(k[0])
-    if func == "sqrt":
-        return fit.pow_curve(0.5)
-    if func == "floor":
-        return fit.floor_curve()
-    if func == "fract":
-        return fit.fract_curve()
-    if func == "mod":
-        return fit.mod_curve(k[0])
-    if func == "step":
-        return fit.step_curve(k[0])
-    if func == "smoothstep":
-        e0, e1 = k
-        t = lambda x: np.clip((x - e0) / (e1 - e0), 0.0, 1.0)     # noqa: E731
-        return fit.Curve(lambda x: t(x) * t(x) * (3.0 - 2.0 * t(x)), fit._one)
-    raise AssertionError(func)
+        return tuple(float(curve_for(func, consts[c]).f(np.float64(x[c]))) for c in range(3))
 
 
 # --------------------------------------------------------------------------- grey
@@ -136,13 +130,20 @@ class Lowered:
     high: float
 
 
+@functools.lru_cache(maxsize=1024)
 def fit_channel(func: str, k: tuple, lo: float, hi: float, target: float) -> Lowered:
     """The ramps for one channel over [lo, hi] with error within ``target``;
-    raises ValueError (with the reason) where it cannot be done."""
-    curve = _curve(func, k)
+    raises ValueError (with the reason) where it cannot be done.  Remembered:
+    a function called on many equal ranges is fitted once.  (numpy
+    is loaded here, not with the module: lint without these calls needs none.)"""
+    import numpy as np
+    from matc.frontend import fit
+    curve = fit.curve_for(func, k)
     if func == "step":
+        # The point before keeps float32 right at the edge: there the two
+        # floats are one, and a ramp's first point would win.
         e = k[0]
-        return Lowered(((( fit._prev(e), 0.0), (e, 1.0)),), 0.0, lo, hi)
+        return Lowered((((e - max(1.0, abs(e)), 0.0), (math.nextafter(e, -math.inf), 0.0), (e, 1.0)),), 0.0, lo, hi)
     if func == "smoothstep":
         e0, e1 = k
         pts = ((e0, 0.0), (e1, 1.0)) if e0 < e1 else ((e1, 1.0), (e0, 0.0))
@@ -150,19 +151,24 @@ def fit_channel(func: str, k: tuple, lo: float, hi: float, target: float) -> Low
     jumps = curve.jump_count(lo, hi)
     if 2 * jumps + 2 > MAX_RAMPS_PER_CALL * (ir.RAMP_MAX_POINTS - 1):
         raise ValueError(f"its argument's range [{_num(lo)}, {_num(hi)}] crosses {jumps} steps, more than "
-                         f"{MAX_RAMPS_PER_CALL} ramps can hold")
+                         f"{MAX_RAMPS_PER_CALL} ramps can hold; narrow it with clamp(x, lo, hi)")
+    if func in ("pow", "sqrt") and lo < 0.0 and not float(k[0] if func == "pow" else 0.5).is_integer():
+        raise ValueError(f"its argument can be negative (down to {_num(lo)}), where a power of "
+                         f"{_num(k[0] if func == 'pow' else 0.5)} is not a number; wrap it in max(x, 0)")
     with np.errstate(all="ignore"):
         ends = curve.f(np.array([lo, (lo + hi) / 2, hi]))
     if not np.all(np.isfinite(ends)):
-        raise ValueError(f"it is not finite over its argument's range [{_num(lo)}, {_num(hi)}]")
+        raise ValueError(f"it is not finite over its argument's range [{_num(lo)}, {_num(hi)}]; "
+                         "narrow the argument with clamp(x, lo, hi)")
     tolerance = target * fit.AIM
     for _ in range(4):
         points = fit.fit(curve, lo, hi, tolerance)
-        if fit.ramps_needed(len(points)) > MAX_RAMPS_PER_CALL:
+        chain = fit.chain_points(points)
+        if len(chain) > MAX_RAMPS_PER_CALL:
             raise ValueError(f"over its argument's range [{_num(lo)}, {_num(hi)}] it needs more than "
                              f"{MAX_RAMPS_PER_CALL} ramps of {ir.RAMP_MAX_POINTS} points for an error of "
-                             f"{_num(target)}")
-        chain = fit.chain_points(points)
+                             f"{_num(target)}; narrow it with clamp(x, lo, hi) or allow more error "
+                             "(--approx-error)")
         error = fit.chain_error(curve, chain) + _rounding(points)
         if func not in APPROXIMATED or error <= target:
             return Lowered(chain, error if func in APPROXIMATED else 0.0, lo, hi)
@@ -172,88 +178,111 @@ def fit_channel(func: str, k: tuple, lo: float, hi: float, target: float) -> Low
 
 def _rounding(points) -> float:
     """What rounding in the ramps and adds can add between the samples."""
-    return 8.0 * np.finfo(float).eps * max((abs(y) for _, y in points), default=0.0) * fit.ramps_needed(len(points))
+    from matc.frontend.fit import ramps_needed
+    return 8.0 * sys.float_info.epsilon * max((abs(y) for _, y in points), default=0.0) * ramps_needed(len(points))
 
 
 def _num(x: float) -> str:
     return f"{x:.6g}"
 
 
-def resolve(frags: dict, pending: list, target: float, ranges: Callable[[dict], Ranges],
-            skip: set) -> tuple[dict, list]:
-    """Replace every placeholder of ``pending`` (id order) in ``frags`` by its
-    ramps; (the new fragments, the diagnostics: a note per approximation, an
-    error per range that cannot be bounded).  Placeholders in ``skip`` (whose
-    argument failed, or that lie on a cycle) become one-point ramps quietly."""
+def _channel_spans(rng) -> tuple:
+    """Per channel, the (lo, hi) of a Range's numbers; a channel that can only
+    be NaN has none, and a one-point ramp at 0 does for it (NaN in, NaN out)."""
+    return tuple((0.0, 0.0) if iv.empty else (iv.lo, iv.hi) for iv in rng.channels)
+
+
+def resolve(frags: dict, pending: list, target: float, ranges, skip: set) -> tuple[dict, list]:
+    """Replace every placeholder of ``pending`` in ``frags`` by its ramps,
+    dependencies first; (the new fragments, the diagnostics: a note per
+    approximation, an error per range that cannot be bounded).  ``ranges``
+    is a matc.passes.ranges.RangeAnalysis of the graph as it grows.  Placeholders
+    in ``skip`` (whose argument failed, or that lie on a cycle) and those
+    that fail become one-point ramps of NaN, quietly."""
     from matc.ir.graph import CycleError, dependencies_first
 
     frags = dict(frags)
     diags: list = []
     by_id = {p.fid: p for p in pending}
+
+    def reads(i):
+        return [r for r in ir.links(frags[i]) if r in frags]
+
     try:
-        order = dependencies_first(sorted(by_id), lambda i: [r for r in ir.links(frags[i]) if r in frags])
+        order = [i for i in dependencies_first(sorted(by_id), reads) if i in by_id]
     except CycleError:
         order = sorted(by_id)
-    todo = [i for i in order if i in by_id]
     next_id = max(frags, default=0) + 1
-    for n, fid in enumerate(todo):
-        p = by_id[fid]
-        holder = frags[fid]
-        arg = holder.mapping
-        if fid in skip or arg not in frags:
+    for fid in order:
+        p, holder = by_id[fid], frags[fid]
+        ramps = None
+        if fid not in skip and holder.mapping in frags:
+            ramps = _lower(p, frags, holder.mapping, target, ranges, diags)
+        if ramps is None:
             frags[fid] = _replace(holder, points=(ir.RampPoint(0.0, math.nan, math.nan, math.nan),))
-            continue
-        got = ranges(frags) if p.func not in RANGE_FREE else {}
-        per_channel = got.get(arg, ((-math.inf, math.inf),) * 3) if p.func not in RANGE_FREE else ((0.0, 0.0),) * 3
-        sub = dependencies_first([arg], lambda i: [r for r in ir.links(frags[i]) if r in frags])
-        channels = (0,) if arg in grey_fragments(frags, sub) and len(set(p.consts)) == 1 else (0, 1, 2)
-        lowered = {}
-        for c in channels:
-            lo, hi = per_channel[c]
-            if not (math.isfinite(lo) and math.isfinite(hi)):
-                diags.append(_unbounded(p, c, channels, lo, hi))
-                break
-            try:
-                lowered[c] = fit_channel(p.func, p.consts[c], lo, hi, target)
-            except ValueError as e:
-                diags.append(diag("E120", f"{p.func}() cannot be lowered to ramps: {e}; narrow the argument "
-                                          "with clamp(x, lo, hi)", p.span))
-                break
-        if len(lowered) != len(channels):
-            frags[fid] = _replace(holder, points=(ir.RampPoint(0.0, math.nan, math.nan, math.nan),))
-            continue
-        kind = RampType.SMOOTH if p.func == "smoothstep" else RampType.LINEAR
-        ramps = []
-        for c, low in lowered.items():
-            for part in low.chain:
-                pts = tuple(ir.RampPoint(x, *((y, y, y) if len(channels) == 1 else
-                                              tuple(y if k == c else 0.0 for k in range(3))))
-                            for x, y in part)
-                ramps.append(ir.Ramp(kind, RampChannel(c), arg, pts, span=p.span))
-        root = ramps[0]
-        ids = []
-        for r in ramps[1:]:
-            frags[next_id] = r
-            ids.append(next_id)
-            next_id += 1
-        # the placeholder's id holds the last fragment, so what links to it needs no change
-        if ids:
-            frags[next_id] = root
+        else:
+            next_id = _sum_into(frags, fid, ramps, holder.name, p.span, next_id)
+    return frags, diags
+
+
+def _lower(p: Pending, frags: dict, arg: int, target: float, ranges, diags: list):
+    """The ramps (reading ``arg``) that ``p`` lowers to; None after an error (in ``diags``)."""
+    from matc.ir.graph import dependencies_first
+    sub = dependencies_first([arg], lambda i: [r for r in ir.links(frags[i]) if r in frags])
+    if p.func in RANGE_FREE:
+        per_channel, zero = ((0.0, 0.0),) * 3, (False,) * 3
+    else:
+        rng = ranges.range_of(frags, arg)
+        per_channel = _channel_spans(rng)
+        # a channel that is a constant where the function is 0 adds nothing (unless it may be NaN)
+        zero = tuple(lo == hi and not iv.may_nan and exact_value(p.func, (k,) * 3, (lo,) * 3)[0] == 0.0
+                     for (lo, hi), iv, k in zip(per_channel, rng.channels, p.consts))
+    grey = arg in grey_fragments(frags, sub) and len(set(p.consts)) == 1
+    channels = (0,) if grey else tuple(c for c in range(3) if not zero[c]) or (0,)
+    unbounded = [c for c in channels if not all(map(math.isfinite, per_channel[c]))]
+    if unbounded:
+        diags.append(_unbounded(p, unbounded, per_channel, grey,
+                                [frags[i] for i in ranges.unbounded_origins(frags, arg)]))
+        return None
+    lowered = {}
+    for c in channels:
+        try:
+            lowered[c] = fit_channel(p.func, p.consts[c], *per_channel[c], target)
+        except ValueError as e:
+            diags.append(diag("E120", f"{p.func}() cannot be lowered to ramps: {e}", p.span))
+            return None
+    kind = RampType.SMOOTH if p.func == "smoothstep" else RampType.LINEAR
+    ramps = [ir.Ramp(kind, RampChannel(c), arg,
+                     tuple(ir.RampPoint(x, *((y, y, y) if grey else tuple(y if k == c else 0.0 for k in range(3))))
+                           for x, y in part), span=p.span)
+             for c, low in lowered.items() for part in low.chain]
+    if p.func in APPROXIMATED and any(low.low != low.high for low in lowered.values()):
+        diags.append(_note(p, lowered, len(ramps), target, grey))
+    return ramps
+
+
+def _sum_into(frags: dict, fid: int, ramps: list, name, span, next_id: int) -> int:
+    """``ramps`` summed by add blenders, the sum at ``fid`` (what links to
+    the placeholder needs no change), the rest at new ids from ``next_id``;
+    the next id still free."""
+    if len(ramps) == 1:
+        frags[fid] = _replace(ramps[0], name=name)
+        return next_id
+    acc = next_id
+    frags[acc] = ramps[0]
+    next_id += 1
+    for k, r in enumerate(ramps[1:]):
+        frags[next_id] = r
+        last = k == len(ramps) - 2
+        blend = ir.Blender(BlendType.ADD, acc, next_id, None, span=span, name=name if last else None)
+        next_id += 1
+        if last:
+            frags[fid] = blend
+        else:
+            frags[next_id] = blend
             acc = next_id
             next_id += 1
-            for k, i in enumerate(ids):
-                blend = ir.Blender(BlendType.ADD, acc, i, None, span=p.span, name=holder.name if k == len(ids) - 1 else None)
-                if k == len(ids) - 1:
-                    frags[fid] = blend
-                else:
-                    frags[next_id] = blend
-                    acc = next_id
-                    next_id += 1
-        else:
-            frags[fid] = _replace(root, name=holder.name)
-        if p.func in APPROXIMATED:
-            diags.append(_note(p, lowered, len(ramps), target))
-    return frags, diags
+    return next_id
 
 
 def _replace(f, **kw):
@@ -261,18 +290,45 @@ def _replace(f, **kw):
     return dataclasses.replace(f, **kw)
 
 
-def _note(p: Pending, lowered: dict, ramps: int, target: float):
+def _note(p: Pending, lowered: dict, ramps: int, target: float, grey: bool):
     error = max(low.error for low in lowered.values())
-    spans = "; ".join(f"{'rgb'[c] if len(lowered) > 1 else 'x'} in [{_num(low.low)}, {_num(low.high)}]"
+    spans = "; ".join(f"{'x' if grey else ('red', 'green', 'blue')[c]} in [{_num(low.low)}, {_num(low.high)}]"
                       for c, low in lowered.items())
     points = sum(len(part) for low in lowered.values() for part in low.chain)
     return diag("N121", f"{p.func}() is approximated by {ramps} ramp{'s' if ramps != 1 else ''} "
-                        f"({points} points) over {spans}: max error {error:.3g} (target {_num(target)})", p.span)
+                        f"({points} points) over {spans}: max error {_up(error)} (target {_num(target)})", p.span)
 
 
-def _unbounded(p: Pending, c: int, channels: tuple, lo: float, hi: float):
-    which = "its argument" if len(channels) == 1 else f"the {('red', 'green', 'blue')[c]} channel of its argument"
+def _up(x: float) -> str:
+    """``x`` to three significant digits, rounded up: a bound stays a bound."""
+    if x <= 0.0 or not math.isfinite(x):
+        return f"{x:.3g}"
+    step = 10.0 ** (math.floor(math.log10(x)) - 2)
+    return f"{math.ceil(x / step - 1e-9) * step:.3g}"
+
+
+def _unbounded(p: Pending, channels: list, spans: tuple, grey: bool, origins: list):
+    if grey or len(channels) == 3:
+        which, (lo, hi) = "its argument", spans[channels[0]]
+    else:
+        which = " and ".join(("red", "green", "blue")[c] for c in channels) + " of its argument"
+        lo, hi = spans[channels[0]]
     return diag("E120", f"{p.func}() lowers to ramps over the range its argument takes, but {which} has no "
-                        f"bounded range (it may be {_num(lo)} .. {_num(hi)})", p.span,
-                [Note("bound it: wrap the argument in clamp(x, lo, hi), or declare the range of the layer "
-                      "it reads in the scene file", None)])
+                        f"bounded range (the analysis finds [{_num(lo)}, {_num(hi)}]): wrap the argument in "
+                        "clamp(x, lo, hi), or declare the range of the layer or animation it reads in the "
+                        "scene file", p.span,
+                [Note(f"{_origin(f)} has no bounded range", f.span) for f in origins[:3]])
+
+
+def _origin(f: ir.Fragment) -> str:
+    """What a fragment whose range is unbounded is, in the author's words."""
+    if isinstance(f, ir.Animation):
+        return f'animation("{f.label}")'
+    if isinstance(f, ir.Geometry):
+        layers = sorted({x for x in (f.layer_r, f.layer_g, f.layer_b) if x})
+        return "geometry layer " + ", ".join(f'"{x}"' for x in layers)
+    if isinstance(f, ir.Texture):
+        return f"the bitmap of node {f.bitmap}"
+    if isinstance(f, ir.Blender) and f.type == BlendType.DIVIDE:
+        return "a division by a range holding 0"
+    return f"a {f.TYPE.name.lower()} fragment"

@@ -8,9 +8,9 @@ two consecutive floats, ``prev(d)`` and ``d``, so no input falls between).
 
 ``fit`` picks breakpoints greedily: each segment is as long as it can be
 with its error bound within the tolerance.  ``chain_points`` cuts the
-breakpoints into ramps of at most RAMP_MAX_POINTS that are summed: ramp k
-covers breakpoints 45k .. 45k+45 and holds their values less the value at
-its first breakpoint, so outside its span it adds 0 below and its whole rise
+breakpoints into ramps of at most RAMP_MAX_POINTS that are summed: each
+ramp starts at the breakpoint the one before ends at and holds the values
+less the value at its first breakpoint, so outside its span it adds 0 below and its whole rise
 above, and the sum is the one piecewise-linear function.  ``error_bound``
 measures a realised approximation against the curve: the largest sampled
 error plus, per sample interval, what a function of bounded curvature can
@@ -137,35 +137,73 @@ def step_curve(edge: float) -> Curve:
                  lambda lo, hi: (_prev(edge),) if lo < edge <= hi else (), count)
 
 
+def curve_for(func: str, k: tuple) -> Curve:
+    """The exact function of a built-in lowered to ramps, with its constants ``k``."""
+    if func == "sin":
+        return sin_curve()
+    if func == "cos":
+        return cos_curve()
+    if func == "pow":
+        return pow_curve(k[0])
+    if func == "sqrt":
+        return pow_curve(0.5)
+    if func == "floor":
+        return floor_curve()
+    if func == "fract":
+        return fract_curve()
+    if func == "mod":
+        return mod_curve(k[0])
+    if func == "step":
+        return step_curve(k[0])
+    if func == "smoothstep":
+        e0, e1 = k
+        t = lambda x: np.clip((x - e0) / (e1 - e0), 0.0, 1.0)     # noqa: E731
+        return Curve(lambda x: t(x) * t(x) * (3.0 - 2.0 * t(x)), _one)
+    raise AssertionError(func)
+
+
 # --------------------------------------------------------------------------- error
 
 
 def _samples(a: float, b: float, singular: bool) -> np.ndarray:
     s = np.linspace(a, b, SAMPLES)
     if singular:        # crowd the ends, where the curvature is unbounded
-        t = 2.0 ** -np.arange(1, 60, dtype=float)
+        t = 2.0 ** -np.arange(1, 1075, dtype=float)
         s = np.unique(np.concatenate([s, a + (b - a) * t, b - (b - a) * t]))
     return s
 
 
-def error_bound(curve: Curve, a: float, b: float, approx: Callable) -> float:
-    """A bound on |f - approx| over [a, b], where ``approx`` is linear there
-    (up to rounding)."""
+def segment_samples(curve: Curve, a: float, b: float) -> np.ndarray:
+    """Where the error over [a, b] is measured."""
     if a == b:
-        return float(abs(curve.f(np.float64(a)) - approx(np.array([a]))[0]))
-    singular = not np.isfinite(curve.curvature(np.float64(a), np.float64(b)))
-    s = _samples(a, b, singular)
-    fs, gs = curve.f(s), approx(s)
+        return np.array([a], dtype=float)
+    return _samples(a, b, not np.isfinite(curve.curvature(np.float64(a), np.float64(b))))
+
+
+def sampled_bound(curve: Curve, s: np.ndarray, gs: np.ndarray) -> float:
+    """A bound on |f - g| over [s[0], s[-1]] from g's values ``gs`` at the
+    samples ``s``, where g is linear there (up to rounding)."""
+    fs = curve.f(s)
     e = np.abs(fs - gs)
     if not np.all(np.isfinite(e)):
         return math.inf
+    if len(s) == 1:
+        return float(e[0])
     lo, hi = s[:-1], s[1:]
-    between = (hi - lo) ** 2 / 8.0 * curve.curvature(lo, hi)
+    with np.errstate(invalid="ignore"):
+        between = (hi - lo) ** 2 / 8.0 * curve.curvature(lo, hi)
     # Where the curvature is unbounded (pow at 0) the interval is tiny and f
     # monotone there: f and the line move at most their rise across it.
     rise = np.abs(fs[1:] - fs[:-1]) + np.abs(gs[1:] - gs[:-1])
     between = np.where(np.isfinite(between), between, rise)
     return float(np.max(np.maximum(e[:-1], e[1:]) + between))
+
+
+def error_bound(curve: Curve, a: float, b: float, approx: Callable) -> float:
+    """A bound on |f - approx| over [a, b], where ``approx`` is linear there
+    (up to rounding)."""
+    s = segment_samples(curve, a, b)
+    return sampled_bound(curve, s, approx(s))
 
 
 def _chord_error(curve: Curve, a: float, b: float) -> float:
@@ -185,7 +223,9 @@ def _fit_piece(curve: Curve, a: float, b: float, tolerance: float) -> list:
             xs.append(b)
             break
         good, bad = x0, b
-        for _ in range(40):
+        # to a thousandth of the segment; at most ~1075 halvings reach the
+        # smallest float (pow(x, 0.1) near 0 needs segments of 1e-13)
+        while good == x0 or bad - good > 1e-3 * (good - x0):
             mid = good + (bad - good) / 2.0
             if mid in (good, bad):
                 break
@@ -213,20 +253,27 @@ def fit(curve: Curve, lo: float, hi: float, tolerance: float) -> tuple:
 
 
 def chain_points(points: tuple) -> tuple:
-    """``points`` cut into summed ramps of at most RAMP_MAX_POINTS (see the module's doc)."""
-    span = RAMP_MAX_POINTS - 1
+    """``points`` cut into summed ramps of at most RAMP_MAX_POINTS (see the
+    module's doc).  A cut never falls inside a jump: in float32 (GLSL, a half
+    or float bake) the jump's two floats are one, and a ramp's end clamps."""
     if len(points) <= RAMP_MAX_POINTS:
         return (points,)
     out = []
-    for k in range(0, len(points) - 1, span):
-        part = points[k:k + RAMP_MAX_POINTS]
-        base = part[0][1] if k else 0.0
+    start = 0
+    while start < len(points) - 1:
+        end = min(start + RAMP_MAX_POINTS - 1, len(points) - 1)
+        if end < len(points) - 1 and _next(points[end][0]) == points[end + 1][0]:
+            end -= 1
+        part = points[start:end + 1]
+        base = part[0][1] if start else 0.0
         out.append(tuple((x, y - base) for x, y in part))
+        start = end
     return tuple(out)
 
 
 def ramps_needed(point_count: int) -> int:
-    return max(1, math.ceil((point_count - 1) / (RAMP_MAX_POINTS - 1)))
+    """Ramps for ``point_count`` breakpoints (one more where cuts dodge jumps)."""
+    return max(1, math.ceil((point_count - 1) / (RAMP_MAX_POINTS - 2)))
 
 
 def chain_value(chain: tuple, x: np.ndarray) -> np.ndarray:
@@ -248,16 +295,12 @@ def chain_value(chain: tuple, x: np.ndarray) -> np.ndarray:
 
 
 def chain_error(curve: Curve, chain: tuple) -> float:
-    """The bound on |f - chain| over the chain's span: per segment between
-    breakpoints (the chain is linear there), the largest of error_bound."""
+    """The bound on |f - chain| over the chain's span: the largest over the
+    segments between breakpoints (the chain is linear there; a jump's two
+    floats have no input between them), the chain evaluated once at all
+    their samples."""
     xs = sorted({p for part in chain for p, _ in part})
-    if len(xs) == 1:
-        return error_bound(curve, xs[0], xs[0], lambda x: chain_value(chain, x))
-    worst = 0.0
-    for a, b in zip(xs[:-1], xs[1:]):
-        if _next(a) == b:   # a jump: no input lies between
-            worst = max(worst, error_bound(curve, a, a, lambda x: chain_value(chain, x)),
-                        error_bound(curve, b, b, lambda x: chain_value(chain, x)))
-            continue
-        worst = max(worst, error_bound(curve, a, b, lambda x: chain_value(chain, x)))
-    return worst
+    segments = [(a, a) if _next(a) == b else (a, b) for a, b in zip(xs[:-1], xs[1:])] + [(xs[-1], xs[-1])]
+    samples = [segment_samples(curve, a, b) for a, b in segments]
+    values = np.split(chain_value(chain, np.concatenate(samples)), np.cumsum([len(s) for s in samples])[:-1])
+    return max(sampled_bound(curve, s, g) for s, g in zip(samples, values))

@@ -101,9 +101,10 @@ class ModuleScope:
 
 class MaterialLowering:
     def __init__(self, decl: A.MaterialDecl, scope: ModuleScope, diags: list,
-                 approx_error: float = approximate.DEFAULT_APPROX_ERROR):
+                 approx_error: float = approximate.DEFAULT_APPROX_ERROR, range_context=None):
         self.decl = decl
         self.approx_error = approx_error
+        self.range_context = range_context      # the BakeContext ranges are proven in (None: the default)
         self.pending: list[Pending] = []         # calls lowered to placeholder ramps (matc.frontend.approximate)
         self.scope = scope
         self.diags = diags
@@ -152,6 +153,11 @@ class MaterialLowering:
         frags = self.resolve()
         if self.pending:
             frags = self.approximate(frags)
+            if len(frags) > ir.MAX_FRAGMENTS:
+                self.error("E209", f"material '{self.decl.name}' needs {len(frags)} fragments once its built-ins "
+                                   f"are lowered to ramps, more than the {ir.MAX_FRAGMENTS} 16-bit fragment ids can "
+                                   "number (a larger --approx-error needs fewer ramps)", self.decl.span)
+                return None
         # A binding the parser made of a placeholder alone is no binding of the author's.
         bindings = tuple(ir.Binding(n, self.root_of(n), b.name_span, self.uses[n])
                          for n, b in self.bindings.items()
@@ -164,10 +170,7 @@ class MaterialLowering:
         the graph is whole and ranges can be known.  One whose argument
         failed or lies on a cycle (both reported) is left a constant."""
         from matc.ir.graph import CycleError
-        from matc.passes.ranges import value_ranges
-
-        def fragment_ranges(fs):
-            return {i: tuple((c.lo, c.hi) for c in r.channels) for i, r in value_ranges(fs).items()}
+        from matc.passes.ranges import RangeAnalysis
         skip = set()
         for p in self.pending:
             try:
@@ -176,7 +179,8 @@ class MaterialLowering:
                 needs = None
             if needs is None or self.stand_ins.intersection(needs):
                 skip.add(p.fid)
-        frags, diags = approximate.resolve(frags, self.pending, self.approx_error, fragment_ranges, skip)
+        frags, diags = approximate.resolve(frags, self.pending, self.approx_error,
+                                           RangeAnalysis(self.range_context), skip)
         self.diags.extend(diags)
         return frags
 
@@ -554,6 +558,8 @@ class MaterialLowering:
         if func == "remap":
             scale, offset = _remap_affine(v["from_low"], v["from_high"], v["to_low"], v["to_high"])
             scaled = bld.add(ir.Matrix(_diagonal(scale), v["x"], span=sp))
+            if offset == (0.0, 0.0, 0.0):
+                return scaled
             shift = bld.add(ir.Color(*offset, span=sp))
             return bld.add(ir.Blender(BT.ADD, scaled, shift, None, span=sp))
         if func == "pow" and v["exponent"] in (1.0, 2.0, 3.0, 4.0):

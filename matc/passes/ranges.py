@@ -5,6 +5,8 @@ API (stable; the lowering of built-ins, lint and ``--emit ir`` build on it)::
 
     value_ranges(fragments, context=None) -> dict[int, Range]
     range_of(fragments, fid, context=None) -> Range
+    RangeAnalysis(context=None).range_of(fragments, fid) -> Range   # incremental
+    RangeAnalysis(context=None).unbounded_origins(fragments, fid) -> [fid, ...]
     Range(channels: (Interval, Interval, Interval))
     Interval(lo, hi, may_nan)          # matc.semantics.interval, re-exported
 
@@ -17,10 +19,17 @@ are pure and never raise.
 Each fragment's range is its meaning in matc.semantics evaluated in the
 interval namespace (matc.semantics.interval), so it holds every value the
 float64 evaluator and the constant folder compute, NaN only where
-``may_nan``.  Two fragment types are narrowed further by what their meaning
-guarantees but interval arithmetic cannot see: a ramp lies within the
-colours of the points its input's range can reach, and a texture within its
-image channels' range.
+``may_nan``; for float32 (the bake, the GPU) it holds every infinity and
+NaN, and the finite values to within a few float32 ulps.  Two fragment types
+are narrowed further by what their meaning guarantees but interval
+arithmetic cannot see: a ramp lies within the colours of the points its
+input's range can reach, and a texture within its image channels' range.
+
+For the lowering of a built-in over its argument's range: ``r =
+analysis.range_of(fragments, arg)``; per channel ``r.channels[i].lo`` and
+``.hi`` (floats, possibly infinite) and ``.may_nan``; ``r.bounded and not
+r.may_nan`` is what a ramp can cover; when it is not,
+``unbounded_origins`` names what to clamp or declare in the scene.
 
 ``context`` (a matc.runtime.context.BakeContext) supplies the scene:
 
@@ -51,30 +60,21 @@ import math
 from dataclasses import dataclass
 from typing import Mapping, Optional
 
-from matc.ir.fragments import Alternative, Fragment, Output, Ramp, RampType, Texture, links
+from matc.diagnostics import MatcError
+from matc.ir.fragments import (Alternative, Fragment, Output, Ramp, RampType, Texture, fragment_key, link_fields,
+                               links)
 from matc.ir.graph import topological_order
 from matc.semantics.interval import (EVERYTHING, INF, Interval, ImageBounds, IntervalMath, Scene, Value,
-                                     convex_hull)
+                                     convex_hull, float32_safe)
 from matc.semantics.table import value
 from matc.semantics.xp import BLACK
 
-__all__ = ["Interval", "Range", "UNBOUNDED", "value_ranges", "range_of"]
+__all__ = ["Interval", "Range", "RangeAnalysis", "UNBOUNDED", "value_ranges", "range_of"]
 
 _SURFACE_BOX = Interval(-1.0, 1.0)
 _POINT_SOURCES = {"u": (Interval(0.0, 1.0),) * 3, "v": (Interval(0.0, 1.0),) * 3,
                   "x": (_SURFACE_BOX,) * 3, "y": (_SURFACE_BOX,) * 3, "z": (_SURFACE_BOX,) * 3,
                   "position": (_SURFACE_BOX,) * 3, "normal": (_SURFACE_BOX,) * 3}
-
-
-def _number(x: float) -> str:
-    return f"{x + 0.0:g}"            # + 0.0: -0.0 prints as 0
-
-
-def _interval_text(iv: Interval) -> str:
-    if iv.empty:
-        return "nan" if iv.may_nan else "[]"
-    body = _number(iv.lo) if iv.lo == iv.hi else f"[{_number(iv.lo)}, {_number(iv.hi)}]"
-    return body + (" or nan" if iv.may_nan else "")
 
 
 @dataclass(frozen=True)
@@ -112,7 +112,7 @@ class Range:
 
     def __str__(self) -> str:
         """``[0, 1]`` when the channels agree, else ``([0, 1], 0.5, [0, inf] or nan)``."""
-        texts = [_interval_text(c) for c in self.channels]
+        texts = [str(c) for c in self.channels]
         return texts[0] if len(set(texts)) == 1 else "(" + ", ".join(texts) + ")"
 
 
@@ -125,7 +125,6 @@ _BLACK_RANGE = Range.of(Interval.point(0.0))
 def _image_bounds(src) -> Optional[ImageBounds]:
     """An image's size and channel ranges (``src``: a path or a loaded Image),
     None when it cannot be read (the bake reports that)."""
-    from matc.diagnostics import MatcError
     from matc.runtime.evaluate import Image, load_image
     import numpy as np
     try:
@@ -195,6 +194,10 @@ class _ContextScene(Scene):
     def environment_image(self) -> ImageBounds:
         return self._image(self.ctx.environment.file or "")
 
+    def environment_irradiance(self) -> tuple:
+        from matc.runtime.evaluate import image_irradiance, load_image
+        return image_irradiance(load_image(self.ctx.environment.file or ""))
+
     def bitmap(self, frag) -> tuple:
         names = (frag.layer_r, frag.layer_g, frag.layer_b)
         src = self.ctx.bitmaps.get(frag.bitmap)
@@ -237,8 +240,10 @@ def _ramp_bound(frag: Ramp, x: Range) -> Optional[Range]:
         if v.hi >= pos[-1]:
             reach.add(len(pts) - 1)
         for i in range(len(pts) - 1):
-            if v.lo < pos[i + 1] and pos[i] <= v.hi:
+            if v.lo < pos[i + 1] and pos[i] < v.hi:
                 reach.update((i, i + 1))
+            elif v.lo <= pos[i] == v.hi:        # only the segment's start: its own colour
+                reach.add(i)
     out = []
     for ch in range(3):
         iv = Interval.of([pts[i].rgb[ch] for i in sorted(reach)])
@@ -265,7 +270,8 @@ def _texture_bound(frag: Texture, scene: _ContextScene, m: Range) -> Optional[Ra
             continue
         if iv.may_nan or not iv.bounded:
             return None
-        iv = convex_hull(iv, iv) if frag.filtered else iv
+        if frag.filtered:           # two rows mixed, then the rows mixed: two roundings
+            iv = convex_hull(convex_hull(iv, iv), convex_hull(iv, iv))
         out.append(Interval(iv.lo, iv.hi, nan))
     return Range(tuple(out))
 
@@ -273,6 +279,11 @@ def _texture_bound(frag: Texture, scene: _ContextScene, m: Range) -> Optional[Ra
 # --------------------------------------------------------------------------- the pass
 
 def _fragment_range(frag: Fragment, fid: int, ns: IntervalMath, got: Mapping[int, Range], context) -> Range:
+    r = _meaning_range(frag, fid, ns, got, context)
+    return Range(tuple(float32_safe(c) for c in r.channels))
+
+
+def _meaning_range(frag: Fragment, fid: int, ns: IntervalMath, got: Mapping[int, Range], context) -> Range:
     values: dict = {}
 
     def link_value(ref) -> tuple:
@@ -288,15 +299,23 @@ def _fragment_range(frag: Fragment, fid: int, ns: IntervalMath, got: Mapping[int
         paths = [link_range(r) for r in (frag.alt_a, frag.alt_b) if r is not None]
         out = paths[0] if paths else _BLACK_RANGE
         return out.hull(paths[1]) if len(paths) > 1 else out
+    if isinstance(frag, Ramp):
+        # Every branch of the ramp's meaning takes a point's colour or mixes two
+        # neighbours' (matc.semantics.ramp), which _ramp_bound bounds: it is
+        # as tight as the intervals of the meaning, and a 46-point ramp's
+        # meaning costs a hundred interval operations.
+        narrow = _ramp_bound(frag, link_range(frag.mapping))
+        if narrow is not None:
+            return narrow
     try:
         vals = value(ns, frag, link_value, fid, context)
     except (TypeError, ValueError, AttributeError, KeyError, IndexError, OverflowError):
         return UNBOUNDED            # a field of the wrong type (an invalid graph)
+    except MatcError:
+        return UNBOUNDED            # a context the evaluator refuses too (a light of no direction)
     result = Range(tuple(v.iv if isinstance(v, Value) else Interval.point(v) for v in vals))
     narrow = None
-    if isinstance(frag, Ramp):
-        narrow = _ramp_bound(frag, link_range(frag.mapping))
-    elif isinstance(frag, Texture):
+    if isinstance(frag, Texture):
         narrow = _texture_bound(frag, ns.scene, link_range(frag.mapping) if frag.mapping is not None
                                 else Range.of(*(Interval.point(c) for c in BLACK)))
     if narrow is not None:
@@ -304,31 +323,111 @@ def _fragment_range(frag: Fragment, fid: int, ns: IntervalMath, got: Mapping[int
     return result
 
 
+def _memo_key(frag: Fragment, fid: int, got: Mapping[int, Range]) -> tuple:
+    """What a fragment's range depends on: what it computes, its inputs'
+    ranges, which of its links name one input (x * x), and for an
+    alternative, which it is (a scene chooses per fragment)."""
+    refs = [getattr(frag, name) for name in link_fields(frag)]
+    return (fragment_key(frag), tuple(got.get(r, UNBOUNDED) if r is not None else None for r in refs),
+            tuple(refs.index(r) for r in refs), (fid, frag.name) if isinstance(frag, Alternative) else None)
+
+
+class RangeAnalysis:
+    """The ranges of one graph that may grow, under one context: what the
+    lowering keeps while it adds fragments, so that asking about each new
+    argument costs what is new, not the whole graph again.
+
+    ``range_of(fragments, fid)`` computes what ``fid`` reads and has not been
+    computed yet; a fragment is computed again only when the mapping holds
+    another object under its id.  (The lowering only adds fragments; a graph
+    whose fragments change under their ids should get a new analysis.)"""
+
+    def __init__(self, context=None):
+        from matc.runtime.context import BakeContext
+        self.context = context
+        self._ns = IntervalMath(_ContextScene(context if context is not None else BakeContext()))
+        self._got: dict[int, Range] = {}
+        self._of: dict[int, Fragment] = {}      # the fragment each range in _got is of
+        self._known: dict = {}                  # a fragment's memo key -> its range
+
+    def _fresh(self, fragments: Mapping[int, Fragment], fid) -> bool:
+        return fid in self._got and self._of.get(fid) is fragments.get(fid)
+
+    def _compute(self, fragments: Mapping[int, Fragment], order) -> None:
+        for fid in order:
+            frag = fragments[fid]
+            if not isinstance(frag, Fragment) or isinstance(frag, Output):
+                continue
+            key = _memo_key(frag, fid, self._got)
+            if key not in self._known:
+                self._known[key] = _fragment_range(frag, fid, self._ns, self._got, self.context)
+            self._got[fid] = self._known[key]
+            self._of[fid] = frag
+
+    def range_of(self, fragments: Mapping[int, Fragment], fid: int) -> Range:
+        """``fid``'s range; UNBOUNDED for an id that is missing, an output, or
+        on a cycle."""
+        if fid not in fragments:
+            return UNBOUNDED
+        succ: dict = {}
+        stack = [fid]
+        while stack:                # what fid reads that is not known yet
+            i = stack.pop()
+            if i in succ or self._fresh(fragments, i):
+                continue
+            f = fragments[i]
+            self._got.pop(i, None)
+            succ[i] = [r for r in links(f) if r in fragments and not self._fresh(fragments, r)] \
+                if isinstance(f, Fragment) else []
+            stack.extend(succ[i])
+        self._compute(fragments, topological_order(succ))      # fragments on a cycle are left out
+        return self._got.get(fid, UNBOUNDED)
+
+    def unbounded_origins(self, fragments: Mapping[int, Fragment], fid: int) -> list[int]:
+        """Where ``fid``'s range stops being bounded: the fragments it reads
+        (itself included) whose range has an infinite end or NaN while every
+        input's range has neither (an undeclared layer, an animation, an
+        unbound bitmap, a division by a range holding 0), in the mapping's
+        order; empty when ``fid``'s range is bounded and NaN-free."""
+        def clean(r: Range) -> bool:
+            return r.bounded and not r.may_nan
+
+        if fid not in fragments or clean(self.range_of(fragments, fid)):
+            return []
+        seen, stack, out = {fid}, [fid], set()
+        while stack:
+            i = stack.pop()
+            f = fragments[i]
+            inputs = [r for r in links(f) if r in fragments] if isinstance(f, Fragment) else []
+            dirty = [r for r in inputs if not clean(self.range_of(fragments, r))]
+            if not dirty:
+                out.add(i)
+            for r in dirty:
+                if r not in seen:
+                    seen.add(r)
+                    stack.append(r)
+        return [i for i in fragments if i in out]
+
+    def ranges(self, fragments: Mapping[int, Fragment]) -> dict[int, Range]:
+        """Every fragment's range (outputs excepted)."""
+        succ = {fid: [r for r in links(f) if r in fragments] if isinstance(f, Fragment) else []
+                for fid, f in fragments.items() if not self._fresh(fragments, fid)}
+        for fid in succ:
+            self._got.pop(fid, None)
+        self._compute(fragments, topological_order(succ))
+        return {fid: self._got.get(fid, UNBOUNDED) for fid, f in fragments.items()
+                if isinstance(f, Fragment) and not isinstance(f, Output)}
+
+
 def value_ranges(fragments: Mapping[int, Fragment], context=None) -> dict[int, Range]:
     """Every fragment's :class:`Range` (outputs excepted) under ``context``
     (a BakeContext, or None: see the module text).  Pure; never raises."""
-    from matc.runtime.context import BakeContext
-    ns = IntervalMath(_ContextScene(context if context is not None else BakeContext()))
-    succ = {fid: [r for r in links(f) if r in fragments] if isinstance(f, Fragment) else []
-            for fid, f in fragments.items()}
-    got: dict[int, Range] = {}
-    for fid in topological_order(succ):          # fragments on a cycle are left out
-        frag = fragments[fid]
-        if isinstance(frag, Fragment) and not isinstance(frag, Output):
-            got[fid] = _fragment_range(frag, fid, ns, got, context)
-    return {fid: got.get(fid, UNBOUNDED) for fid, f in fragments.items()
-            if isinstance(f, Fragment) and not isinstance(f, Output)}
+    return RangeAnalysis(context).ranges(fragments)
 
 
 def range_of(fragments: Mapping[int, Fragment], fid: int, context=None) -> Range:
     """The :class:`Range` of fragment ``fid`` alone (what it reads is computed,
-    nothing else): for the lowering, which asks about one argument of a
-    partly built graph.  UNBOUNDED for an id that is missing or an output."""
-    from matc.ir.graph import reachable
-    succ = {i: [r for r in links(f) if r in fragments] if isinstance(f, Fragment) else []
-            for i, f in fragments.items()}
-    if fid not in fragments:
-        return UNBOUNDED
-    need = reachable(succ, [fid])
-    sub = {i: f for i, f in fragments.items() if i in need}
-    return value_ranges(sub, context).get(fid, UNBOUNDED)
+    nothing else).  UNBOUNDED for an id that is missing, an output or on a
+    cycle.  To ask about many fragments of a growing graph, keep one
+    :class:`RangeAnalysis`."""
+    return RangeAnalysis(context).range_of(fragments, fid)

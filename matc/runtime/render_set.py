@@ -191,7 +191,7 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
         refuse_gl(settings.engine)
         sc = _scene(options)
         res = compile_paths([source], kind=input_format, materials=list(materials) if materials else None,
-                            scene=sc)
+                            scene=sc, approx_error=options.approx_error)
         got.diagnostics.extend(res.diagnostics)
         got.imports = tuple(res.imports)
         if res.program is None:
