@@ -204,7 +204,7 @@ def test_every_stdlib_material_that_the_analysis_says_tiles_has_no_seam(path, tm
 
 #: continuous noise (point noise steps anyway: see the test after)
 NOISES = {
-    "marble": None,
+    "terrain": None,            # a stdlib material: fbm noise through ramps
     "perlin_scaled": "noise(perlin, uv * 4.6 + 0.3)",
     "perlin": "noise(perlin, uv * 5)",
     "perlin_signed": "noise(perlin_signed, uv * rgb(3, 7, 1)) * 0.5 + 0.5",

@@ -43,7 +43,7 @@ from matc.ir.printer import describe
 from matc.passes.fold import known_constants
 from matc.semantics.noise import UNTILED, Tiling
 from matc.semantics.noise_tables import PERIOD
-from matc.semantics.table import read_links, value
+from matc.semantics.table import constant_value, read_links, value
 from matc.semantics.xp import BLACK, SCALAR
 
 #: how far from a whole number a coefficient may be and still count as whole
@@ -396,6 +396,25 @@ def _own(shape, fid: int):
     return shape
 
 
+def ramp_meets_itself(frag, mapping) -> bool:
+    """Whether a ramp over a coordinate of one axis, ``c + k u`` (or ``v``),
+    has the same colour at both edges, f(c) = f(c + k): then it meets itself
+    across the wrap however it varies inside (fract, floor and mod lower to
+    such ramps: fract(8u) is 0 at u = 0 and at u = 1).  A coordinate of both
+    axes, or one with a periodic term added, is left to the ramp's meaning
+    (which calls it non-linear)."""
+    channel = int(frag.channel)
+    if not 0 <= channel < 3:
+        return False
+    x = mapping[channel]
+    if not isinstance(x, Affine) or x.warped or (x.cu != 0.0 and x.cv != 0.0):
+        return False
+    ends = [constant_value(frag, {frag.mapping: (t, t, t)}) for t in (x.c, x.c + x.cu + x.cv)]
+    if any(e is None for e in ends):
+        return False
+    return all(a == b or abs(a - b) <= WHOLE * max(1.0, abs(a), abs(b)) for a, b in zip(*ends))
+
+
 def analyse_tiling(material: Material, root: int, side: str, context) -> TilingAnalysis:
     """How fragment ``root`` (an output side's link) and everything it reads
     behave over the bake plane of ``context``, wrapped."""
@@ -424,6 +443,8 @@ def analyse_tiling(material: Material, root: int, side: str, context) -> TilingA
                                   frag.span))
         elif frag.TYPE == FragmentType.TEXTURE:
             out = (texture_shape(mapping),) * 3
+        elif frag.TYPE == FragmentType.RAMP and ramp_meets_itself(frag, shapes.get(frag.mapping, BLACK)):
+            out = (PERIODIC,) * 3
         else:
             out = value(ns, frag, shapes.__getitem__, fid, context)
         shapes[fid] = tuple(_own(s, fid) for s in out)
