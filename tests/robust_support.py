@@ -146,7 +146,30 @@ def run_forked(argv, stdin: bytes = b"", timeout: float = HANG_SECONDS, memory_b
     in ~2,600 forked runs in CI).  A real hang hangs twice."""
     run = _run_forked_once(argv, stdin, timeout, memory_bytes, cwd)
     if run.status == "hang":
-        run = _run_forked_once(argv, stdin, timeout, memory_bytes, cwd)
+        # again in a fresh interpreter: a lock a parent thread held at the fork
+        # is held in every child forked while it is, so forking again can hang
+        # again (seen once a full suite had run Dask, GL and OCIO threads)
+        run = _run_fresh(argv, stdin, timeout, memory_bytes, cwd)
+    return run
+
+
+def _run_fresh(argv, stdin: bytes, timeout: float, memory_bytes, cwd) -> Run:
+    """``python -m matc ARGV`` in a new interpreter, as a forked run reports it."""
+    def limits():
+        if memory_bytes is not None:
+            import resource
+            resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    env.pop("MATC_DEBUG", None)
+    run = Run([os.fsdecode(a) if isinstance(a, bytes) else a for a in argv])
+    try:
+        p = subprocess.run([sys.executable, "-m", "matc", *argv], cwd=cwd, input=stdin, capture_output=True,
+                           timeout=timeout + 10, env=env, preexec_fn=limits if hasattr(os, "fork") else None)
+    except subprocess.TimeoutExpired:
+        run.status, run.escaped = "hang", f"hang: no result in {timeout} s (forked, then a fresh interpreter)"
+        return run
+    run.status, run.out, run.err = p.returncode, p.stdout, p.stderr
+    run.out_written, run.err_written = len(p.stdout), len(p.stderr)
     return run
 
 
