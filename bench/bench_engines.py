@@ -1,7 +1,7 @@
 """The bake engines against each other and against the bare GL dispatch, in
 one run on one machine (numbers only; nothing here is a test).
 
-    python bench/bench_engines.py [--size 2048] [--repeat 3] [--material stdlib_materials/marble.mat]
+    python bench/bench_engines.py [--size 2048] [--repeat 3] [--material bench/materials/noise_ramp_light.mat]
 
 Prints, best of --repeat runs each, the runs of different kinds interleaved
 so that load from other processes falls on all of them alike:
@@ -43,11 +43,13 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--size", type=int, default=2048)
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--material", default=str(ROOT / "stdlib_materials" / "marble.mat"))
+    ap.add_argument("--material", default=str(ROOT / "bench" / "materials" / "noise_ramp_light.mat"),
+                    help="default: the noise+ramp+light material the targets were set on (marble before its veins)")
     args = ap.parse_args()
 
     import numpy as np
-    from matc.runtime.bake import BakeSettings, _Writer, bake_array, bake_to_file
+    from matc.runtime.bake import BakeSettings, bake_array, bake_to_file, encoding_of
+    from matc.runtime.image_files import ImageWriter
     from matc.cli import main as cli_main
     from matc.compiler import compile_paths
     from matc.runtime.context import BakeContext
@@ -87,7 +89,8 @@ def main() -> int:
 
     with tempfile.TemporaryDirectory() as d:
         out = os.path.join(d, "m.exr")
-        cmd = ["bake", args.material, "--size", str(n), "-q", "-o", out]
+        # one sample, as the bare dispatch (the default, --samples auto, may take more for a sharp material)
+        cmd = ["bake", args.material, "--size", str(n), "--samples", "1", "-q", "-o", out]
         cached = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
         cached["PYTHONPYCACHEPREFIX"] = os.path.join(d, "pycache")
         subprocess.run([sys.executable, "-m", "matc", *cmd], check=True, cwd=str(ROOT), env=cached)
@@ -107,7 +110,7 @@ def main() -> int:
                         m, BakeSettings(width=side, height=side, engine=eng), out, ctx))
 
             def write_only():
-                w = _Writer(out, out, "exr", s, n, n, {})
+                w = ImageWriter(out, out, encoding_of(s, "exr"), s.channels, n, n, {})
                 w.write(0, n, num)
                 w.close()
             timed("EXR write alone (half, zip)", write_only)
