@@ -68,7 +68,7 @@ class _Progress:
 @click.option("--size", type=SIZE, default="1024", show_default=True, help="W or WxH pixels.")
 @click.option("--samples", type=SAMPLES, default="auto", show_default=True,
               help=f"Samples per pixel: a square (1, 4, 9, 16... up to {MAX_SAMPLES}), a stratified grid, "
-                   "box-filtered; auto: the fewest whose error, measured against 256 on probe tiles, is below "
+                   "box-filtered; auto: the fewest whose error, measured against 256 on 1,024 probe pixels, is below "
                    "half a step of the output's encoding.")
 @click.option("--precision", type=click.Choice(["float32", "float64"]), default="float32", show_default=True,
               help="float32: fast path; float64: the reference path.")

@@ -132,6 +132,19 @@ def build_context(scene, options: ContextOptions, alternative: Optional[str] = N
     return ctx.replace(**ch)
 
 
+def plane_context(scene, options: ContextOptions, base_bitmaps, normal: Optional[str], view: Optional[str]):
+    """build_context, with the bake plane's ``normal`` and ``view`` X,Y,Z specs
+    (the bake's --normal and --view) over it."""
+    from matc.runtime import context as ctxmod
+    ctx = build_context(scene, options, options.alternative, base_bitmaps=base_bitmaps)
+    ch: dict = {}
+    if normal:
+        ch["normal"] = ctxmod.normalize(ctxmod.parse_numbers(normal, 3, "--normal"), "normal")
+    if view:
+        ch["view"] = ctxmod.normalize(ctxmod.parse_numbers(view, 3, "--view"), "view direction")
+    return ctx.replace(**ch)
+
+
 def vml_bitmaps(source, input_format: Optional[str]) -> dict:
     """The bitmap nodes of a VML input, as images the evaluator reads (the same
     pixels `matc import` writes out as EXR)."""
@@ -219,7 +232,6 @@ def prepare_bake(source, out: Optional[str] = None, *, settings=None, material: 
     got = Baked()
     try:
         _guard(out, source, options)
-        from matc.runtime import context as ctxmod
         sc = _scene(options)
         if sc is not None and options.alternative:
             # the options override the scene, also for the paths compile takes
@@ -235,13 +247,7 @@ def prepare_bake(source, out: Optional[str] = None, *, settings=None, material: 
         got.shipped_bitmaps = tuple(sorted(p for p in shipped.values() if isinstance(p, str)))
         if out is not None:
             guard_outputs([out], list(got.shipped_bitmaps))
-        ctx = build_context(sc, options, options.alternative, base_bitmaps=shipped)
-        ch: dict = {}
-        if normal:
-            ch["normal"] = ctxmod.normalize(ctxmod.parse_numbers(normal, 3, "--normal"), "normal")
-        if view:
-            ch["view"] = ctxmod.normalize(ctxmod.parse_numbers(view, 3, "--view"), "view direction")
-        ctx = ctx.replace(**ch)
+        ctx = plane_context(sc, options, shipped, normal, view)
 
         from matc.runtime.bake import check_settings, encoding_of
         from matc.runtime.image_files import file_kind

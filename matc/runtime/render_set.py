@@ -19,7 +19,7 @@ from typing import Callable, Optional, Sequence
 from matc.compiler import compile_paths
 from matc.diagnostics import MatcError, Outcome, diag
 from matc.display import display
-from matc.runtime.render import ContextOptions, _scene, _sha256, build_context, source_bitmaps
+from matc.runtime.render import ContextOptions, _scene, _sha256, plane_context, source_bitmaps
 from matc.system.atomic import guard_outputs, write_error
 from matc.system.inputs import source_path
 
@@ -168,7 +168,6 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
     (matc.backends.packages); the maps they are made of are baked too, and
     everything they would refuse is refused before the first pixel."""
     from matc.backends.packages import check_packages, usage, with_package_maps, write_packages
-    from matc.runtime import context as ctxmod
     from matc.runtime.bake import BakeSettings, check_settings
     from matc.runtime.bake_set import ENGINE_NOTE, bake_set as bake_plan, check_paths, refuse_gl
     from matc.runtime.evaluate import check_context
@@ -218,13 +217,7 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
         shipped = source_bitmaps(source, input_format, mats)
         if pattern is not None:
             guard_outputs(list(paths.values()), [p for p in shipped.values() if isinstance(p, str)])
-        ctx = build_context(sc, options, options.alternative, base_bitmaps=shipped)
-        ch: dict = {}
-        if normal:
-            ch["normal"] = ctxmod.normalize(ctxmod.parse_numbers(normal, 3, "--normal"), "normal")
-        if view:
-            ch["view"] = ctxmod.normalize(ctxmod.parse_numbers(view, 3, "--view"), "view direction")
-        ctx = ctx.replace(**ch)
+        ctx = plane_context(sc, options, shipped, normal, view)
         plans = []
         for mat in mats:
             plan = plan_set(mat, maps_of[mat.name], settings.side, ctx)
