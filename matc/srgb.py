@@ -8,11 +8,16 @@ again from the value by looking it up.
 """
 from __future__ import annotations
 
-from decimal import Context, Decimal
+import functools
 from typing import Optional
 
 
-def _channel_to_linear(k: int) -> float:
+@functools.cache
+def channel_to_linear(k: int) -> float:
+    """The linear value of the sRGB-encoded channel k / 255 (0 <= k <= 255).
+    Computed on first use: the decimal powers of all 256 levels cost ~20 ms,
+    and most runs read a handful of hex literals or none."""
+    from decimal import Context, Decimal
     ctx = Context(prec=40)
     v = ctx.divide(Decimal(k), Decimal(255))
     if v <= Decimal("0.04045"):
@@ -21,14 +26,19 @@ def _channel_to_linear(k: int) -> float:
     return float(ctx.power(base, Decimal("2.4")))
 
 
-#: HEX_TO_LINEAR[k]: the linear value of the sRGB-encoded channel k / 255.
-HEX_TO_LINEAR: tuple = tuple(_channel_to_linear(k) for k in range(256))
-_LINEAR_TO_HEX = {v.hex(): k for k, v in enumerate(HEX_TO_LINEAR)}
+def hex_levels() -> tuple:
+    """The linear values of all 256 levels: ``hex_levels()[k] == channel_to_linear(k)``."""
+    return tuple(channel_to_linear(k) for k in range(256))
+
+
+@functools.cache
+def _linear_to_hex() -> dict:
+    return {v.hex(): k for k, v in enumerate(hex_levels())}
 
 
 def hex_to_linear(digits: str) -> tuple[float, float, float]:
     """``rrggbb`` (sRGB-encoded) -> linear (r, g, b)."""
-    return tuple(HEX_TO_LINEAR[int(digits[i:i + 2], 16)] for i in (0, 2, 4))
+    return tuple(channel_to_linear(int(digits[i:i + 2], 16)) for i in (0, 2, 4))
 
 
 def hex_as_linear(digits: str) -> tuple[float, float, float]:
@@ -38,12 +48,12 @@ def hex_as_linear(digits: str) -> tuple[float, float, float]:
 
 def linear_to_hex_channel(v: float) -> Optional[int]:
     """The k whose sRGB-encoded k / 255 is exactly the linear ``v`` (None: no such k)."""
-    return _LINEAR_TO_HEX.get(float(v).hex())
+    return _linear_to_hex().get(float(v).hex())
 
 
 def srgb_decode(c: float) -> float:
     """sRGB-encoded [0, 1] -> linear, in floats (for a colour picker's value;
-    literals use HEX_TO_LINEAR)."""
+    literals use channel_to_linear)."""
     return c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4
 
 

@@ -24,7 +24,7 @@ from matc.ir.graph import same_graph
 from matc.passes import run_pipeline
 from matc.runtime.bake import BakeSettings, bake_array, bake_to_file
 from matc.runtime.image_files import REC709_CHROMATICITIES
-from matc.srgb import HEX_TO_LINEAR, hex_to_linear, srgb_encode
+from matc.srgb import hex_levels, hex_to_linear, srgb_encode
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MARBLE = os.path.join(ROOT, "stdlib_materials", "marble.mat")
@@ -50,8 +50,9 @@ def test_hex_is_srgb_decoded_to_linear():
 
 
 def test_every_hex_level_encodes_back_to_itself_and_the_table_rises():
-    assert all(a < b for a, b in zip(HEX_TO_LINEAR, HEX_TO_LINEAR[1:]))
-    back = np.floor(srgb_encode(np.array(HEX_TO_LINEAR)) * 255 + 0.5)
+    levels = hex_levels()
+    assert all(a < b for a, b in zip(levels, levels[1:]))
+    back = np.floor(srgb_encode(np.array(levels)) * 255 + 0.5)
     assert np.array_equal(back, np.arange(256))
 
 

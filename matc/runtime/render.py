@@ -75,8 +75,10 @@ def _shown(source) -> str:
 
 
 def _scene(options: ContextOptions):
-    from matc.readers.scene import load_scene
-    return load_scene(options.scene) if options.scene else None
+    if not options.scene:
+        return None
+    from matc.readers.scene import load_scene       # here: a bake without --scene never loads the reader
+    return load_scene(options.scene)
 
 
 def load_material(source, material: Optional[str], input_format: Optional[str], scene, verb: str, diags: list,
