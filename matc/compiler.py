@@ -61,12 +61,6 @@ def _scene(scene, diags: list):
         return None
 
 
-def _range_context(scene):
-    """The BakeContext the ranges of built-ins lowered to ramps are proven in
-    (a scene's layer ranges, lights, animations), None: the default."""
-    return scene.context() if scene is not None else None
-
-
 def _apply_scene(m: Material, scene, diags: list) -> Material:
     if scene is None:
         return m
