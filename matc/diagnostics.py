@@ -181,6 +181,9 @@ class MatcError(Exception):
         self.diagnostics = tuple(diagnostics)
         super().__init__("; ".join(d.message for d in self.diagnostics))
 
+    def __reduce__(self):       # pickled by its diagnostics (a band worker raises it in its parent)
+        return (type(self), (self.diagnostics,))
+
 
 def dedupe(diags) -> list:
     """The diagnostics without repeats (same code, message and span), in order:

@@ -44,7 +44,7 @@ from typing import Callable, Iterator, Optional
 
 import numpy as np
 
-from matc.runtime import engines
+from matc.runtime import engines, workers
 from matc.system.atomic import atomic_path
 from matc.runtime.context import BakeContext
 from matc.diagnostics import MatcError, diag
@@ -166,6 +166,7 @@ def numpy_engine(material: Material, settings: BakeSettings, context: BakeContex
 
 
 numpy_engine.thread_safe = True     # bands may run on several threads at once
+numpy_engine.process_safe = True    # and in band workers (its partial over material, settings, context pickles)
 
 ENGINES: dict[str, Callable] = {"numpy": numpy_engine}
 
@@ -254,7 +255,7 @@ def to_channels(rgb: np.ndarray, settings: BakeSettings) -> np.ndarray:
         return ((rgb[..., 0] + rgb[..., 1] + rgb[..., 2]) / dt(3.0))[..., None]
 
 
-def _workers() -> int:
+def _threads() -> int:
     """$MATC_BAKE_THREADS, else 1.  numpy lets go of the GIL only inside each
     operation, which on a cache-sized band lasts microseconds, less than a
     waiting thread takes to wake: a second thread mostly waits for the GIL and
@@ -277,6 +278,7 @@ class StartedEngine:
     thread_safe: bool
     band_points: int
     passed_over: list               # auto: "name: why" for each engine it did not take
+    process_safe: bool = False      # band pickles and runs in a band worker (matc.runtime.workers)
 
     def close(self):
         close = getattr(self.band, "close", None)
@@ -305,7 +307,8 @@ def start_engine(material: Material, settings: BakeSettings, context: BakeContex
             name = engines.REFERENCE
     detail = getattr(band, "description", "")
     return StartedEngine(name, f"{name} ({detail})" if detail else name, band,
-                         bool(getattr(fn, "thread_safe", False)), getattr(fn, "band_points", BAND_POINTS), passed)
+                         bool(getattr(fn, "thread_safe", False)), getattr(fn, "band_points", BAND_POINTS), passed,
+                         bool(getattr(fn, "process_safe", False)) and start is None)
 
 
 def bake_bands(material: Material, settings: BakeSettings, context: Optional[BakeContext] = None, *,
@@ -334,10 +337,12 @@ def _bands(eng: StartedEngine, settings: BakeSettings, band_points: int, threads
     step = band_rows(settings, band_points)
     bands = [(y0, min(settings.height, y0 + step)) for y0 in range(0, settings.height, step)]
 
-    def run(rows):
-        return to_channels(eng.band(rows), settings)
-
-    n = threads or _workers()
+    run = functools.partial(band_channels, eng.band, settings)
+    n = threads or _threads()
+    if n <= 1 and eng.process_safe and workers.worth_it(settings.width * settings.height * settings.samples,
+                                                         len(bands)):
+        yield from _pooled(run, bands)
+        return
     if n <= 1 or len(bands) <= 1 or not eng.thread_safe:
         for rows in bands:
             yield rows[0], rows[1], run(rows)
@@ -362,6 +367,40 @@ def _bands(eng: StartedEngine, settings: BakeSettings, band_points: int, threads
         finally:
             for _, fut in pending:
                 fut.cancel()
+
+
+def band_channels(band: Callable, settings: BakeSettings, rows: tuple[int, int]):
+    """The file's channels of ``band(rows)``."""
+    return to_channels(band(rows), settings)
+
+
+def _pooled(run: Callable, bands: list):
+    """(first row, end row, pixels) of each band, baked by the band workers
+    (matc.runtime.workers) where they are running, or where the first band,
+    baked here, says that the rest would take long enough to pay for
+    starting them; in this process otherwise."""
+    pool = workers.running()
+    if pool is None:
+        paces = []          # the first bands' times (the first pays for warming up: the fastest counts)
+        for rows in bands[:2]:
+            started = time.perf_counter()
+            yield rows[0], rows[1], run(rows)
+            paces.append(time.perf_counter() - started)
+        if workers.worth_starting(min(paces) * (len(bands) - 2)):
+            pool = workers.pool()
+        bands = bands[2:]
+    if pool is None:
+        for rows in bands:
+            yield rows[0], rows[1], run(rows)
+        return
+    finished = False
+    try:
+        for rows, px in zip(bands, pool.bands(run, bands, run)):
+            yield rows[0], rows[1], px
+        finished = True
+    finally:
+        if not finished:        # an error, a signal, or a caller that stopped reading
+            workers.discard()
 
 
 def bake_array(material: Material, settings: BakeSettings, context: Optional[BakeContext] = None,

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import time
 from dataclasses import dataclass
 from typing import Callable, Optional
@@ -124,10 +125,9 @@ def set_band(plan: SetPlan, settings: BakeSettings, options: MapOptions, rows: t
 
 def set_bands(plan: SetPlan, settings: BakeSettings, options: MapOptions, *, threads: Optional[int] = None):
     """(first row, end row, {map: pixels}) top to bottom, bands on threads as bake_bands runs them."""
-    def band(rows):
-        return set_band(plan, settings, options, rows)
+    band = functools.partial(set_band, plan, settings, options)     # pickles: band workers take it too
     # bake_bands hands an engine's band through unchanged for a colour bake: here a dict of maps
-    started = StartedEngine(ENGINE, ENGINE_NOTE, band, True, BAND_POINTS, [])
+    started = StartedEngine(ENGINE, ENGINE_NOTE, band, True, BAND_POINTS, [], process_safe=True)
     return bake_bands(plan.material, dataclasses.replace(settings, output="color"), plan.context,
                       threads=threads, started=started)
 

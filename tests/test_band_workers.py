@@ -1,0 +1,194 @@
+"""Band workers (matc.runtime.workers): a numpy bake's bands in other
+processes give the same pixels bit for bit; a worker that dies has its bands
+baked by the caller; a worker's error is raised in the caller with its
+diagnostics; a script without a ``__main__`` guard is not run again; a
+signal leaves no worker behind; small bakes start none."""
+from __future__ import annotations
+
+import functools
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from matc.compiler import compile_paths
+from matc.diagnostics import MatcError
+from matc.runtime import workers
+from matc.runtime.bake import BakeSettings, bake_array, band_rows, numpy_engine
+from matc.runtime.context import BakeContext
+from matc.runtime.evaluate import load_image
+
+ROOT = Path(__file__).resolve().parent.parent
+MATERIAL = ROOT / "bench" / "materials" / "noise_ramp_light.mat"
+LINUX_PROC = pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="reads /proc")
+HANG = 120      # seconds: only a hang takes this long
+
+
+@pytest.fixture(scope="module")
+def material():
+    (m,) = compile_paths([str(MATERIAL)]).program.materials
+    return m
+
+
+@pytest.fixture
+def pool(monkeypatch):
+    monkeypatch.setenv("MATC_BAKE_PROCESSES", "2")
+    workers.discard()
+    p = workers.pool()
+    assert p is not None and p.wait_ready(HANG)
+    yield p
+    workers.discard()
+
+
+def test_a_bake_through_workers_is_bit_identical_to_one_in_process(material, pool, monkeypatch):
+    s = BakeSettings(width=1024, height=1024)           # workers.MIN_POINTS
+    assert s.width * s.height >= workers.MIN_POINTS
+    handed = pool.handed
+    pooled = bake_array(material, s, BakeContext())
+    assert pool.handed - handed >= len(range(0, s.height, band_rows(s))) - 4   # the workers baked the bands
+    monkeypatch.setenv("MATC_BAKE_PROCESSES", "1")
+    alone = bake_array(material, s, BakeContext())
+    assert np.array_equal(pooled.view(np.uint32), alone.view(np.uint32))
+
+
+@pytest.mark.parametrize("dying", [(0,), (0, 1)])
+def test_a_worker_that_dies_has_its_bands_baked_elsewhere(material, pool, dying):
+    s = BakeSettings(width=256, height=256)
+    band = functools.partial(numpy_engine, material, s, BakeContext())
+    bands = [(y, y + 8) for y in range(0, 256, 8)]
+    local: list = []
+
+    def here(rows):
+        local.append(rows)
+        return band(rows)
+    got = []
+    for i, px in enumerate(pool.bands(band, bands, here)):
+        got.append(px)
+        if i == 1:
+            for w in dying:
+                pool.workers[w].proc.kill()
+    expected = [band(rows) for rows in bands]
+    assert len(got) == len(bands)
+    assert all(np.array_equal(a.view(np.uint32), b.view(np.uint32)) for a, b in zip(got, expected))
+    assert all(not pool.workers[w].alive for w in dying)
+    if len(dying) == len(pool.workers):
+        assert local, "with every worker dead, this process bakes the rest"
+
+
+def test_a_workers_error_is_raised_here_with_its_diagnostics(pool, tmp_path):
+    missing = [str(tmp_path / f"missing-{i}.png") for i in range(4)]
+
+    def here(rows):
+        raise AssertionError("a ready pool bakes these bands itself")
+    with pytest.raises(MatcError) as e:
+        list(pool.bands(load_image, missing, here))
+    (d,) = e.value.diagnostics
+    assert d.code == "E703" and "missing-" in d.message
+
+
+def test_matc_error_survives_pickling():
+    import pickle
+    from matc.diagnostics import diag
+    err = MatcError([diag("E703", "cannot read image x.png: gone")])
+    back = pickle.loads(pickle.dumps(err))
+    assert back.diagnostics == err.diagnostics and str(back) == str(err)
+
+
+def test_small_bakes_start_no_workers(tmp_path):
+    code = textwrap.dedent(f"""
+        import sys; sys.path.insert(0, {str(ROOT)!r})
+        import matc
+        from matc.runtime import workers
+        matc.bake_texture({str(MATERIAL)!r}, {str(tmp_path / 'small.png')!r},
+                          settings=matc.BakeSettings(width=256, height=256, engine="numpy"))
+        print(workers._POOL is None)
+    """)
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=HANG,
+                         env={**os.environ, "MATC_BAKE_PROCESSES": "2"})
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.split() == ["True"]
+
+
+def test_a_script_without_a_main_guard_is_not_run_again(tmp_path):
+    log = tmp_path / "runs.log"
+    script = tmp_path / "bake_it.py"
+    script.write_text(textwrap.dedent(f"""
+        import os, sys
+        sys.path.insert(0, {str(ROOT)!r})
+        with open({str(log)!r}, "a") as f:
+            f.write(f"{{os.getpid()}}\\n")
+        import matc
+        from matc.runtime import workers
+        workers.pool().wait_ready(120)
+        matc.bake_texture({str(MATERIAL)!r}, {str(tmp_path / 'out.exr')!r},
+                          settings=matc.BakeSettings(width=1024, height=1024, engine="numpy"))
+        print(workers.running().handed)
+    """))
+    run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=HANG,
+                         cwd=tmp_path, env={**os.environ, "MATC_BAKE_PROCESSES": "2"})
+    assert run.returncode == 0, run.stderr
+    assert int(run.stdout.split()[-1]) > 0          # the workers baked bands
+    assert len(log.read_text().splitlines()) == 1   # and the script ran once
+    assert (tmp_path / "out.exr").stat().st_size > 0
+
+
+def test_a_worker_does_not_import_from_the_current_directory(tmp_path, monkeypatch):
+    (tmp_path / "numpy.py").write_text("raise SystemExit('the current directory was imported from')\n")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MATC_BAKE_PROCESSES", "1")
+    workers.discard()
+    p = workers.Pool(1)
+    try:
+        assert p.wait_ready(HANG) and not p.failed
+    finally:
+        p.close(kill=True)
+
+
+def _band_workers_marked(mark: str) -> list[int]:
+    found = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            if mark.encode() in (d / "environ").read_bytes() and \
+                    b"band_worker" in (d / "cmdline").read_bytes():
+                found.append(int(d.name))
+        except OSError:
+            continue
+    return found
+
+
+@LINUX_PROC
+@pytest.mark.parametrize("name", ["SIGTERM", "SIGINT"])
+def test_a_signal_to_a_bake_on_workers_leaves_no_worker_behind(tmp_path, name):
+    signum = getattr(signal, name)
+    mark = f"matc-test-{uuid.uuid4().hex}"
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MATC_BAKE_PROCESSES": "2", "MATC_TEST_MARK": mark}
+    proc = subprocess.Popen([sys.executable, "-m", "matc", "bake", str(MATERIAL), "-o", "out.exr", "--size", "8192",
+                             "--samples", "1", "--engine", "numpy", "-q"], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + HANG
+    while len(_band_workers_marked(mark)) < 2:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the workers never started"
+        time.sleep(0.05)
+    if signum == signal.SIGINT:
+        os.killpg(os.getpgid(proc.pid), 0)      # the group exists; Ctrl-C would reach every member
+        for pid in [proc.pid, *_band_workers_marked(mark)]:
+            os.kill(pid, signum)
+    else:
+        proc.send_signal(signum)
+    out, err = proc.communicate(timeout=HANG)
+    assert proc.returncode == 128 + signum, err
+    assert not any(".matc-tmp-" in p.name for p in tmp_path.iterdir())
+    assert not (tmp_path / "out.exr").exists()
+    while _band_workers_marked(mark):
+        assert time.monotonic() < deadline, "a band worker outlived its bake"
+        time.sleep(0.05)
