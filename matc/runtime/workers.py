@@ -44,9 +44,9 @@ MIN_POINTS = 1 << 20
 #: Workers are started for a bake whose bands, at the first band's pace, would
 #: take this long in one process.  Starting one is an interpreter and numpy's
 #: import, about 0.2 s of a core each; while they start the cores are shared.
-#: Measured on 2 cores (fresh `matc bake --engine numpy`, noise + ramp + light):
-#: at 2048² (0.55 s of bands) starting workers made the command 1.15x slower,
-#: at 4096² (2.2 s) ... faster.
+#: Measured on 2 cores (fresh `matc bake --engine numpy`, noise + ramp + light,
+#: an EXR): starting workers at 2048² (0.55 s of bands) made the command 1.15x
+#: slower; at 4096² (2.2 s) it came out even, at 8192² 0.84x.
 START_AFTER_S = 1.0
 
 #: Bands handed to one worker at a time (one computing, one waiting in its pipe).
@@ -211,7 +211,13 @@ class Pool:
     def __init__(self, size: int):
         self.pid = os.getpid()
         self.inbox: queue.Queue = queue.Queue()
-        self.workers = {i: _Worker(i, self.inbox) for i in range(size)}
+        self.workers: dict = {}
+        try:
+            for i in range(size):
+                self.workers[i] = _Worker(i, self.inbox)
+        except OSError:         # no more processes: none of this pool's
+            self.close(kill=True)
+            raise
         self.jobs = itertools.count(1)
         self.handed = 0         # bands handed to workers, all bakes together
 
