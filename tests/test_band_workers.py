@@ -192,3 +192,14 @@ def test_a_signal_to_a_bake_on_workers_leaves_no_worker_behind(tmp_path, name):
     while _band_workers_marked(mark):
         assert time.monotonic() < deadline, "a band worker outlived its bake"
         time.sleep(0.05)
+
+
+def test_how_many_workers_the_environment_asks_for(monkeypatch):
+    monkeypatch.setenv("MATC_BAKE_PROCESSES", "3")
+    assert workers.process_count() == 3
+    monkeypatch.setenv("MATC_BAKE_PROCESSES", "many")
+    assert workers.process_count() >= 1
+    monkeypatch.setenv("MATC_BAKE_PROCESSES", "1")
+    assert not workers.worth_it(1 << 24, 1024)          # one process: no workers, however big
+    monkeypatch.setenv("MATC_BAKE_PROCESSES", "2")
+    assert workers.worth_it(1 << 24, 1024) and not workers.worth_it(workers.MIN_POINTS - 1, 1024)

@@ -99,11 +99,11 @@ def test_plan_is_per_context_and_dtype():
 def test_numpy_bands_run_on_one_thread_unless_asked(monkeypatch):
     from matc.runtime import bake
     monkeypatch.delenv("MATC_BAKE_THREADS", raising=False)
-    assert bake._workers() == 1
+    assert bake._threads() == 1
     monkeypatch.setenv("MATC_BAKE_THREADS", "3")
-    assert bake._workers() == 3
+    assert bake._threads() == 3
     monkeypatch.setenv("MATC_BAKE_THREADS", "many")
-    assert bake._workers() == 1
+    assert bake._threads() == 1
 
 
 def test_bands_on_several_threads_are_the_bands_on_one():
