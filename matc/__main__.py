@@ -1,3 +1,4 @@
 from matc.cli import main
 
-main()
+if __name__ == "__main__":      # imported (a worker's start, a tool), it runs nothing
+    main()

@@ -203,3 +203,31 @@ def test_how_many_workers_the_environment_asks_for(monkeypatch):
     assert not workers.worth_it(1 << 24, 1024)          # one process: no workers, however big
     monkeypatch.setenv("MATC_BAKE_PROCESSES", "2")
     assert workers.worth_it(1 << 24, 1024) and not workers.worth_it(workers.MIN_POINTS - 1, 1024)
+
+
+def test_two_threads_baking_at_once_share_the_workers_without_mixing_bands(material, pool):
+    import threading
+    s = BakeSettings(width=1024, height=1024)
+    outs: dict = {}
+
+    def bake(key, ctx):
+        outs[key] = bake_array(material, s, ctx)
+    lit = BakeContext()
+    dim = lit.replace(lights=())
+    threads = [threading.Thread(target=bake, args=(k, c)) for k, c in (("lit", lit), ("dim", dim))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(HANG)
+    for key, ctx in (("lit", lit), ("dim", dim)):
+        alone = bake_array(material, s, ctx)
+        assert np.array_equal(outs[key].view(np.uint32), alone.view(np.uint32)), key
+    assert not np.array_equal(outs["lit"], outs["dim"])
+
+
+def test_a_builds_target_processes_start_no_band_workers(monkeypatch):
+    from matc.build import local
+    monkeypatch.setenv("MATC_BAKE_PROCESSES", "4")
+    monkeypatch.setattr("signal.signal", lambda *a: None)
+    local._worker_start()
+    assert os.environ["MATC_BAKE_PROCESSES"] == "1" and workers.process_count() == 1

@@ -121,8 +121,13 @@ def _pool_context():
 
 def _worker_start() -> None:
     """In each worker: SIGINT is the parent's to handle (it stops the build);
-    SIGTERM, the parent's way to stop a worker, still cleans up a file being written."""
+    SIGTERM, the parent's way to stop a worker, still cleans up a file being written.
+    The build already runs a target per core: a target's bake starts no band
+    workers of its own (matc.runtime.workers), which would put cores x cores
+    processes on the cores."""
+    import os
     import signal
+    os.environ["MATC_BAKE_PROCESSES"] = "1"
     if hasattr(signal, "SIGINT"):
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 

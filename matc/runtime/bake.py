@@ -389,7 +389,7 @@ def _pooled(run: Callable, bands: list):
         if workers.worth_starting(min(paces) * (len(bands) - 2)):
             pool = workers.pool()
         bands = bands[2:]
-    if pool is None:
+    if pool is None or not pool.taken.acquire(blocking=False):     # none, or baking another thread's bake
         for rows in bands:
             yield rows[0], rows[1], run(rows)
         return
@@ -399,6 +399,7 @@ def _pooled(run: Callable, bands: list):
             yield rows[0], rows[1], px
         finished = True
     finally:
+        pool.taken.release()
         if not finished:        # an error, a signal, or a caller that stopped reading
             workers.discard()
 

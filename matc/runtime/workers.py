@@ -220,6 +220,7 @@ class Pool:
             raise
         self.jobs = itertools.count(1)
         self.handed = 0         # bands handed to workers, all bakes together
+        self.taken = threading.Lock()   # held by the bake using the pool: one at a time (one inbox)
 
     def wait_ready(self, seconds: float) -> bool:
         """Wait until every worker has started or ended (a benchmark times a
