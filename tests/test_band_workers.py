@@ -39,6 +39,8 @@ def material():
 
 @pytest.fixture
 def pool(monkeypatch):
+    if workers.process_count() < 2:
+        pytest.skip("one CPU: no band workers")
     monkeypatch.setenv("MATC_BAKE_PROCESSES", "2")
     workers.discard()
     p = workers.pool()
@@ -195,14 +197,17 @@ def test_a_signal_to_a_bake_on_workers_leaves_no_worker_behind(tmp_path, name):
 
 
 def test_how_many_workers_the_environment_asks_for(monkeypatch):
-    monkeypatch.setenv("MATC_BAKE_PROCESSES", "3")
-    assert workers.process_count() == 3
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    monkeypatch.setenv("MATC_BAKE_PROCESSES", "2")
+    assert workers.process_count() == min(2, cpus)
+    monkeypatch.setenv("MATC_BAKE_PROCESSES", "99999")
+    assert workers.process_count() == cpus          # never more workers than CPUs
     monkeypatch.setenv("MATC_BAKE_PROCESSES", "many")
     assert workers.process_count() >= 1
     monkeypatch.setenv("MATC_BAKE_PROCESSES", "1")
     assert not workers.worth_it(1 << 24, 1024)          # one process: no workers, however big
     monkeypatch.setenv("MATC_BAKE_PROCESSES", "2")
-    assert workers.worth_it(1 << 24, 1024) and not workers.worth_it(workers.MIN_POINTS - 1, 1024)
+    assert workers.worth_it(1 << 24, 1024) == (cpus > 1) and not workers.worth_it(workers.MIN_POINTS - 1, 1024)
 
 
 def test_two_threads_baking_at_once_share_the_workers_without_mixing_bands(material, pool):

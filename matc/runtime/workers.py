@@ -18,8 +18,8 @@ so starting them never delays a bake; a worker that dies has its bands baked
 by the caller.  Each band is computed on its own, so the pixels do not depend
 on which process computed them.
 
-``$MATC_BAKE_PROCESSES``: how many workers (default: the CPUs this process
-may run on; 1: none, every band in the calling process).
+``$MATC_BAKE_PROCESSES``: how many workers (default and most: the CPUs this
+process may run on; 1: none, every band in the calling process).
 """
 from __future__ import annotations
 
@@ -107,14 +107,16 @@ def _read_exactly(stream, n: int) -> Optional[bytearray]:
 
 
 def process_count() -> int:
-    """$MATC_BAKE_PROCESSES, else the CPUs this process may run on."""
+    """$MATC_BAKE_PROCESSES, else the CPUs this process may run on, and never
+    more than those (a worker per CPU is all that bands on the CPU can use)."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):       # not on Windows or macOS
+        cpus = os.cpu_count() or 1
     env = os.environ.get("MATC_BAKE_PROCESSES", "")
     if env.isdigit() and int(env) > 0:
-        return int(env)
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):       # not on Windows or macOS
-        return os.cpu_count() or 1
+        return min(int(env), cpus)
+    return cpus
 
 
 def worth_it(points: int, bands: int) -> bool:
