@@ -236,3 +236,22 @@ def test_a_builds_target_processes_start_no_band_workers(monkeypatch):
     monkeypatch.setattr("signal.signal", lambda *a: None)
     local._worker_start()
     assert os.environ["MATC_BAKE_PROCESSES"] == "1" and workers.process_count() == 1
+
+
+def test_a_texture_set_through_workers_is_bit_identical_to_one_in_process(pool, monkeypatch):
+    import matc
+    source = matc.Source(MATERIAL.read_text(), str(MATERIAL))
+    s = BakeSettings(width=1024, height=1024)
+
+    def maps():
+        res = matc.bake_set(source, None, maps=["albedo", "normal", "height", "color"], settings=s)
+        assert res.ok, res.diagnostics
+        return res.pixels["marble"]
+    handed = pool.handed
+    pooled = maps()
+    assert pool.handed > handed                     # the set's bands went to the workers
+    monkeypatch.setenv("MATC_BAKE_PROCESSES", "1")
+    alone = maps()
+    assert pooled.keys() == alone.keys() == {"albedo", "normal", "height", "color"}
+    for name in alone:
+        assert np.array_equal(pooled[name].view(np.uint32), alone[name].view(np.uint32)), name

@@ -9,6 +9,7 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 from cli_support import matc
+from test_preview import material
 
 from matc.compiler import compile_paths
 from matc.diagnostics import MatcError
@@ -22,14 +23,6 @@ from matc.runtime.tonemap import DisplayTransform
 ROOT = Path(__file__).resolve().parent.parent
 STDLIB = ROOT / "stdlib_materials"
 F64 = np.float64
-
-
-def material(src: str, tmp_path, name="m.mat"):
-    p = tmp_path / name
-    p.write_text(src, encoding="utf-8")
-    res = compile_paths([str(p)])
-    assert res.program is not None, res.diagnostics
-    return res.program.materials[0]
 
 
 def write_exr(path, px):
