@@ -272,3 +272,47 @@ def test_a_fifo_in_a_walked_directory_is_refused_not_waited_for(tmp_path):
     os.mkfifo(tmp_path / "p" / "f.mat")
     r = cli("lint", "--isolated", "p", cwd=tmp_path)
     assert r.returncode == 2 and "FIFO" in r.stdout + r.stderr and "[E112]" in r.stdout + r.stderr
+
+
+class _Payload:
+    """Unpickled, creates the file it names: proof that a pickle was loaded."""
+
+    def __init__(self, marker: Path):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def test_a_payload_planted_wherever_matc_reads_a_cache_from_never_runs(tmp_path):
+    """The grammar's table ships in the package; no cache is ever a pickle,
+    and no file in $TMPDIR, the user's or a shared cache directory or the
+    project is ever unpickled, whatever the cache settings say."""
+    import pickle
+    marker = tmp_path / "MARKER"
+    payload = b"x\n" + pickle.dumps(_Payload(marker))       # Lark's cache format: a hash line, then pickles
+    home, tmp, xdg, shared, proj = (tmp_path / n for n in ("home", "tmp", "xdg", "shared", "proj"))
+    blocker = write(tmp_path / "regular", "a file, so no directory can be made under it")
+    src = write(proj / "a.mat", WARNED)
+    for d in (tmp, home / ".cache" / "matc", xdg / "matc", shared, proj, proj / ".matc_cache"):
+        for name in ("matc-grammar.lark-cache", "grammar.lark-cache", ".lark_cache.tmp"):
+            d.mkdir(parents=True, exist_ok=True)
+            (d / name).write_bytes(payload)
+    base = {"HOME": str(home), "TMPDIR": str(tmp), "TEMP": str(tmp), "TMP": str(tmp)}
+    settings = [({"XDG_CACHE_HOME": str(blocker / "sub")}, ["--no-cache"]),     # the issue's repro
+                ({"XDG_CACHE_HOME": str(blocker / "sub")}, []),
+                ({"XDG_CACHE_HOME": str(xdg)}, []),
+                ({}, []),
+                ({"MATC_CACHE_DIR": str(shared)}, []),
+                ({"MATC_CACHE_DIR": str(shared), "MATC_NO_CACHE": "1"}, [])]
+    clean = {k: v for k, v in os.environ.items() if k not in ("MATC_NO_CACHE", "MATC_CACHE_DIR", "XDG_CACHE_HOME")}
+    for env, flags in settings:
+        for args in (["lint", *flags, "a.mat"], ["compile", "-o", "-", "a.mat"]):
+            r = subprocess.run([sys.executable, "-m", "matc", *args], capture_output=True, cwd=proj,
+                               env={**clean, **base, **env}, timeout=120)
+            assert r.returncode == 0 and not marker.exists(), (env, args, r.stderr)
+        # An entry of the lint cache replaced by the payload is a miss, not code.
+        for entry in [*(xdg / "matc").rglob("*.json"), *shared.rglob("*.json")]:
+            entry.write_bytes(payload)
+    assert not marker.exists()
+    assert [d.code for d in api.lint(str(src), cache=True).diagnostics] == ["W402"]

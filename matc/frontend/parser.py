@@ -17,8 +17,6 @@ not reported.
 """
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import Optional
 
@@ -231,28 +229,46 @@ _WATCHED = ("NAME", "NUMBER", "STRING", "HEXCOLOR", "PLUS", "MINUS", "STAR", "SL
             "LSQB", "RSQB", "LBRACE", "RBRACE", "COMMA", "COLON", "EQUAL", "IMPORT", "FN", "MATERIAL",
             "OUTPUT")
 _PARSER: Optional[Lark] = None
+#: How the grammar is analysed into its LALR table.  The table is generated
+#: into the package with these (matc/frontend/parser_table.py).
+TABLE_OPTIONS = {"parser": "lalr", "lexer": "basic", "maybe_placeholders": True}
+TABLE_PATH = Path(__file__).with_name("lalr_table.json")
 
 
 def _parser() -> Lark:
     global _PARSER
     if _PARSER is None:
-        # Lark's grammar analysis is cached on disk: it halves the start-up of lint.
-        cache_dir = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "matc"
-        try:
-            cache_dir.mkdir(parents=True, exist_ok=True)
-            cache = str(cache_dir / "grammar.lark-cache")
-        except OSError:
-            cache = os.path.join(tempfile.gettempdir(), "matc-grammar.lark-cache")
-        kw = dict(parser="lalr", lexer="basic", maybe_placeholders=True,
-                  transformer=_BUILDER, propagate_positions=False,
+        kw = dict(transformer=_BUILDER, propagate_positions=False,
                   lexer_callbacks={"COMMENT": _keep_comment, **{t: _NESTING.watch for t in _WATCHED}})
-        path = grammar_path()
-        text = path.read_text(encoding="utf-8")
-        try:
-            _PARSER = Lark(text, cache=cache, **kw)
-        except OSError:  # unwritable cache: parse without it
-            _PARSER = Lark(text, **kw)
+        text = grammar_path().read_text(encoding="utf-8")
+        _PARSER = _from_table(text, kw) or Lark(text, **TABLE_OPTIONS, **kw)
     return _PARSER
+
+
+def _from_table(text: str, kw: dict) -> Optional[Lark]:
+    """The parser from the table generated into the package, which saves the
+    grammar's analysis at every start (matc/frontend/parser_table.py); None
+    when the table is not of this grammar (an edited checkout) or was made by
+    another Lark.  Nothing is read from a cache directory: a pickle there
+    could be anyone's code, and this table is JSON, read as data."""
+    import json
+    import lark
+    try:
+        table = json.loads(TABLE_PATH.read_bytes())
+        if table.get("grammar") != text or table.get("lark") != lark.__version__:
+            return None
+        # JSON keys are strings; Lark numbers its memo entries, tokens and states.
+        memo = _int_keyed(table["memo"])
+        parse_table = table["data"]["parser"]["parser"]
+        parse_table["tokens"] = _int_keyed(parse_table["tokens"])
+        parse_table["states"] = {int(s): _int_keyed(a) for s, a in parse_table["states"].items()}
+        return Lark._load_from_dict(table["data"], memo, **kw)
+    except Exception:       # no table, or a damaged one: the grammar is analysed instead
+        return None
+
+
+def _int_keyed(d: dict) -> dict:
+    return {int(k): v for k, v in d.items()}
 
 
 def _expected(names) -> str:
