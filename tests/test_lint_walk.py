@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -316,3 +317,131 @@ def test_a_payload_planted_wherever_matc_reads_a_cache_from_never_runs(tmp_path)
             entry.write_bytes(payload)
     assert not marker.exists()
     assert [d.code for d in api.lint(str(src), cache=True).diagnostics] == ["W402"]
+
+
+def _spoiled(entry: dict, path: str, value):
+    """``entry`` with the field at ``path`` (keys and indexes, '/'-separated) set to ``value``; "-" removes it."""
+    entry = json.loads(json.dumps(entry))
+    *parents, last = [int(k) if k.isdigit() else k for k in path.split("/")]
+    at = entry
+    for k in parents:
+        at = at[k]
+    if value == "-":
+        del at[last]
+    else:
+        at[last] = value
+    return entry
+
+
+@pytest.mark.parametrize("path, value", [
+    ("diags/0/c", ""), ("diags/0/c", "Z999"), ("diags/0/c", 402), ("diags/0/c", None),
+    ("diags/0/m", None), ("diags/0/m", "-"), ("diags/0/extra", 1),
+    ("diags/0/s/1", "2"), ("diags/0/s/2", 10.5), ("diags/0/s/1", -5), ("diags/0/s/3", True),
+    ("diags/0/s", ["a.mat", 2]), ("diags/0/s", "a.mat:2:10"), ("diags/0/s/0", 7),
+    ("diags/0/n", [["x", ["a.mat", 1]]]), ("diags/0/n", "x"), ("diags/0/n", [[1, None]]), ("diags/0/n", [["x"]]),
+    ("diags/0/v", 7), ("diags/0/v", True), ("diags/0/v", "1"), ("diags/0/x", "bogus"), ("diags/0/x", 3),
+    ("diags/0", 5), ("diags", {}), ("diags", None), ("deps", [[]]), ("deps", [[5], []]), ("deps", [[], [[1, 2]]]),
+    ("deps", [[], [["p"]]]), ("deps", "-"), ("extra", 1),
+])
+def test_a_cache_entry_with_any_field_off_is_a_miss(tmp_path, monkeypatch, path, value):
+    """Valid JSON that matc does not write (a wrong type, an unknown code, a
+    missing field) is ignored as matc-lint(1) says, never an error."""
+    monkeypatch.setenv("MATC_CACHE_DIR", str(tmp_path / "c"))
+    monkeypatch.delenv("MATC_NO_CACHE", raising=False)
+    f = write(tmp_path / "a.mat", WARNED)
+    (want,) = api.lint(str(f), isolated=True, cache=True).diagnostics
+    (entry,) = entries(tmp_path / "c")
+    planted = _spoiled(json.loads(entry.read_text()), "diags/0/m", "from the cache")
+    entry.write_text(json.dumps(_spoiled(planted, path, value)))
+    assert api.lint(str(f), isolated=True, cache=True).diagnostics == [want]
+    entry.write_text(json.dumps(planted))           # the same entry, unspoiled, is read: the test reaches load
+    assert api.lint(str(f), isolated=True, cache=True).diagnostics[0].message == "from the cache"
+
+
+@pytest.mark.parametrize("text", ["[]", "null", '"x"', "[" * 100_000 + "]" * 100_000, '{"deps": 1e999999}'],
+                         ids=["list", "null", "string", "deep", "infinite"])
+def test_a_cache_entry_that_is_not_an_object_is_a_miss(tmp_path, monkeypatch, text):
+    monkeypatch.setenv("MATC_CACHE_DIR", str(tmp_path / "c"))
+    f = write(tmp_path / "a.mat", WARNED)
+    (want,) = api.lint(str(f), isolated=True, cache=True).diagnostics
+    (entry,) = entries(tmp_path / "c")
+    entry.write_text(text)
+    assert api.lint(str(f), isolated=True, cache=True).diagnostics == [want]
+
+
+needs_symlinks = pytest.mark.skipif(not hasattr(os, "symlink") or sys.platform == "win32",
+                                    reason="symlinks need privileges on Windows")
+
+
+@needs_symlinks
+def test_symlinks_planted_in_a_new_cache_directory_are_never_written_through(tmp_path, monkeypatch):
+    cache, outside = tmp_path / "c", tmp_path / "outside"
+    outside.mkdir()
+    existing = write(outside / "existing", "keep me\n")
+    cache.mkdir(mode=0o700)
+    (cache / ".gitignore").symlink_to(outside / "created-through-a-dangling-link")
+    (cache / "CACHEDIR.TAG").symlink_to(existing)
+    monkeypatch.setenv("MATC_CACHE_DIR", str(cache))
+    f = write(tmp_path / "a.mat", WARNED)
+    assert [d.code for d in api.lint(str(f), isolated=True, cache=True).diagnostics] == ["W402"]
+    assert sorted(p.name for p in outside.iterdir()) == ["existing"] and existing.read_text() == "keep me\n"
+    assert len(entries(cache)) == 1                  # the cache works: the links are only left alone
+
+
+@needs_symlinks
+@pytest.mark.parametrize("target", ["dangling", "existing"])
+def test_a_symlink_at_an_entrys_name_is_neither_read_nor_written_through(tmp_path, monkeypatch, target):
+    monkeypatch.setenv("MATC_CACHE_DIR", str(tmp_path / "c"))
+    f = write(tmp_path / "a.mat", WARNED)
+    (want,) = api.lint(str(f), isolated=True, cache=True).diagnostics
+    (entry,) = entries(tmp_path / "c")
+    planted = _spoiled(json.loads(entry.read_text()), "diags/0/m", "from the cache")
+    elsewhere = tmp_path / "elsewhere.json"
+    if target == "existing":
+        elsewhere.write_text(json.dumps(planted))
+    entry.unlink()
+    entry.symlink_to(elsewhere)
+    assert api.lint(str(f), isolated=True, cache=True).diagnostics == [want]       # the link was not read
+    assert (json.loads(elsewhere.read_text()) == planted) if target == "existing" else not elsewhere.exists()
+    assert not entry.is_symlink() and json.loads(entry.read_text())["diags"][0]["m"] == want.message
+
+
+@needs_symlinks
+def test_an_entry_folder_that_is_a_symlink_is_no_cache(tmp_path, monkeypatch):
+    cache, outside = tmp_path / "c", tmp_path / "outside"
+    outside.mkdir(mode=0o700)
+    cache.mkdir(mode=0o700)
+    (cache / "lint-3").symlink_to(outside, target_is_directory=True)
+    monkeypatch.setenv("MATC_CACHE_DIR", str(cache))
+    f = write(tmp_path / "a.mat", WARNED)
+    for _ in range(2):
+        assert [d.code for d in api.lint(str(f), isolated=True, cache=True).diagnostics] == ["W402"]
+    assert list(outside.iterdir()) == []
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid"), reason="no owners and modes here")
+def test_a_cache_folder_others_may_write_to_is_not_used(tmp_path, monkeypatch):
+    monkeypatch.setenv("MATC_CACHE_DIR", str(tmp_path / "c"))
+    f = write(tmp_path / "a.mat", WARNED)
+    (want,) = api.lint(str(f), isolated=True, cache=True).diagnostics
+    assert stat.S_IMODE((tmp_path / "c").stat().st_mode) == 0o700       # made private
+    (entry,) = entries(tmp_path / "c")
+    entry.write_text(json.dumps(_spoiled(json.loads(entry.read_text()), "diags/0/m", "from the cache")))
+    for folder in (tmp_path / "c", tmp_path / "c" / "lint-3"):
+        folder.chmod(0o777)
+        assert api.lint(str(f), isolated=True, cache=True).diagnostics == [want]
+        folder.chmod(0o700)
+    assert api.lint(str(f), isolated=True, cache=True).diagnostics[0].message == "from the cache"
+
+
+@pytest.mark.skipif(sys.platform in ("win32", "darwin"), reason="XDG_CACHE_HOME is read on other systems")
+@pytest.mark.parametrize("xdg", ["rel/cache", "./x", ""])
+def test_a_relative_xdg_cache_home_is_ignored(tmp_path, xdg):
+    home, proj = tmp_path / "home", tmp_path / "proj"
+    write(proj / "a.mat", WARNED)
+    env = {k: v for k, v in os.environ.items() if k not in ("MATC_NO_CACHE", "MATC_CACHE_DIR")}
+    r = subprocess.run([sys.executable, "-m", "matc", "lint", "a.mat"], capture_output=True, text=True, cwd=proj,
+                       env={**env, "HOME": str(home), "XDG_CACHE_HOME": xdg}, timeout=120)
+    assert r.returncode == 0 and "[W402]" in r.stdout, r.stderr
+    assert sorted(p.name for p in proj.iterdir()) == ["a.mat"]              # nothing made in the linted tree
+    assert len(entries(home / ".cache" / "matc")) == 1

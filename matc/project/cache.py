@@ -22,6 +22,7 @@ be read is a miss, and a cache that cannot be written is no cache.
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import os
@@ -32,7 +33,7 @@ from pathlib import Path
 from typing import Optional
 
 from matc import __version__
-from matc.diagnostics import Diagnostic, Note, Severity
+from matc.diagnostics import CODES, INPUT, READ, TROUBLE, Diagnostic, Note, Severity
 from matc.ir.fragments import Span
 from matc.limits import MAX_TEXT_BYTES
 
@@ -52,18 +53,28 @@ def cache_dir(root: Optional[str] = None) -> Optional[Path]:
     """$MATC_CACHE_DIR, else matc's folder in the user's cache directory
     (%LOCALAPPDATA%\\matc\\Cache on Windows, ~/Library/Caches/matc on macOS,
     $XDG_CACHE_HOME/matc or ~/.cache/matc elsewhere); None when there is no
-    home to put it in.  The key holds the file's name and the current
-    directory, so projects share it safely; ``root`` is not used."""
+    home to put it in.  A relative $XDG_CACHE_HOME or %LOCALAPPDATA% is
+    ignored, as the XDG spec says (it would put the cache in whatever tree is
+    being linted).  The key holds the file's name and the current directory,
+    so projects share it safely; ``root`` is not used."""
     if os.environ.get("MATC_CACHE_DIR"):
         return Path(os.environ["MATC_CACHE_DIR"])
     try:
         if sys.platform == "win32":
-            return Path(os.environ.get("LOCALAPPDATA") or Path.home() / "AppData" / "Local") / "matc" / "Cache"
-        if sys.platform == "darwin":
-            return Path.home() / "Library" / "Caches" / "matc"
-        return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "matc"
+            where = _absolute("LOCALAPPDATA") or Path.home() / "AppData" / "Local"
+            where = where / "matc" / "Cache"
+        elif sys.platform == "darwin":
+            where = Path.home() / "Library" / "Caches" / "matc"
+        else:
+            where = (_absolute("XDG_CACHE_HOME") or Path.home() / ".cache") / "matc"
     except (RuntimeError, KeyError):        # no home directory
         return None
+    return where if where.is_absolute() else None      # a relative $HOME: no cache either
+
+
+def _absolute(name: str) -> Optional[Path]:
+    value = os.environ.get(name, "")
+    return Path(value) if value and os.path.isabs(value) else None
 
 
 def enabled() -> bool:
@@ -182,23 +193,109 @@ def _decode(v: dict) -> Diagnostic:
                       None if v["v"] is None else Severity(v["v"]), v["x"])
 
 
-def load(directory: Path, key: str) -> Optional[list[Diagnostic]]:
-    """The entry's diagnostics, None when there is none, it cannot be read or
-    an import it depends on has changed."""
+# --------------------------------------------------------------------------- what an entry may hold
+# An entry is read back as data from a file anyone with access to the
+# directory could have changed: every field is checked before it is used,
+# and anything off makes the entry a miss.
+
+def _is_int(v) -> bool:
+    return type(v) is int and v >= 0            # not bool, not float
+
+
+def _is_str(v) -> bool:
+    return type(v) is str
+
+
+def _is_span(v) -> bool:
+    return v is None or (type(v) is list and len(v) == 5 and _is_str(v[0]) and all(map(_is_int, v[1:])))
+
+
+def _is_diagnostic(v) -> bool:
+    return (type(v) is dict and v.keys() == {"c", "m", "s", "n", "v", "x"}
+            and _is_str(v["c"]) and v["c"] in CODES and _is_str(v["m"]) and _is_span(v["s"])
+            and type(v["n"]) is list
+            and all(type(n) is list and len(n) == 2 and _is_str(n[0]) and _is_span(n[1]) for n in v["n"])
+            and (v["v"] is None or (type(v["v"]) is int and v["v"] in _SEVERITIES))
+            and (v["x"] is None or v["x"] in _EXIT_CLASSES))
+
+
+def _is_entry(v) -> bool:
+    if type(v) is not dict or v.keys() != {"deps", "diags"} or type(v["diags"]) is not list:
+        return False
+    deps = v["deps"]
+    return (type(deps) is list and len(deps) == 2 and type(deps[0]) is list and all(map(_is_str, deps[0]))
+            and type(deps[1]) is list
+            and all(type(p) is list and len(p) == 2 and _is_str(p[0]) and (p[1] is None or _is_str(p[1]))
+                    for p in deps[1])
+            and all(map(_is_diagnostic, v["diags"])))
+
+
+_SEVERITIES = frozenset(int(s) for s in Severity)
+_EXIT_CLASSES = frozenset((INPUT, TROUBLE, READ))
+
+
+# --------------------------------------------------------------------------- the directory
+
+
+def _private(st: os.stat_result) -> bool:
+    """Whether a directory is this user's and no one else may write to it
+    (where there are owners and modes).  Only such a directory's entries
+    are read or written: another user's could say anything."""
+    if not stat.S_ISDIR(st.st_mode):
+        return False
+    if not hasattr(os, "geteuid"):
+        return True
+    return st.st_uid == os.geteuid() and not st.st_mode & 0o022
+
+
+def _entries(directory: Optional[Path]) -> Optional[Path]:
+    """The folder of entries in ``directory`` when both are private and the
+    folder is no symlink; None: no cache.  (``directory`` itself may be
+    reached through one: the user may keep the cache elsewhere.)"""
     if directory is None:
         return None
+    where = directory / _FORMAT
     try:
-        with open(directory / _FORMAT / f"{key}.json", encoding="utf-8", errors="surrogateescape") as f:
-            entry = json.load(f)
-        roots, places = entry["deps"]
-        if any(_read(p, roots)[0] != state for p, state in places):
-            return None
-        return [_decode(v) for v in entry["diags"]]
-    except (OSError, ValueError, KeyError, TypeError):
+        if _private(os.stat(directory)) and _private(os.lstat(where)):
+            return where
+    except (OSError, ValueError):
+        pass
+    return None
+
+
+def load(directory: Optional[Path], key: str) -> Optional[list[Diagnostic]]:
+    """The entry's diagnostics, None when there is none, it cannot be read,
+    it is not what matc writes or an import it depends on has changed."""
+    where = _entries(directory)
+    if where is None:
         return None
+    try:
+        fd = os.open(where / f"{key}.json", os.O_RDONLY | _NOFOLLOW | getattr(os, "O_BINARY", 0))
+    except (OSError, ValueError):
+        return None
+    try:
+        with open(fd, "rb") as f:
+            st = os.fstat(f.fileno())
+            if not stat.S_ISREG(st.st_mode) or st.st_size > _MAX_ENTRY_BYTES:
+                return None
+            entry = json.loads(f.read(_MAX_ENTRY_BYTES + 1).decode("utf-8", "surrogateescape"))
+    except (OSError, ValueError, RecursionError):
+        return None
+    if not _is_entry(entry):
+        return None
+    roots, places = entry["deps"]
+    if any(_read(p, roots)[0] != state for p, state in places):
+        return None
+    return [_decode(v) for v in entry["diags"]]
 
 
-def store(directory: Path, key: str, name: str, data: bytes, import_path, diags: list[Diagnostic]) -> None:
+#: Larger than any entry matc writes for an input of MAX_TEXT_BYTES; a larger file is a miss.
+_MAX_ENTRY_BYTES = 4 * MAX_TEXT_BYTES
+#: Where there is no O_NOFOLLOW (Windows), what is at an entry's name is only ever renamed over, never opened for writing.
+_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
+
+
+def store(directory: Optional[Path], key: str, name: str, data: bytes, import_path, diags: list[Diagnostic]) -> None:
     """Keep ``diags`` of the file ``name`` holding ``data``, with what it imports."""
     if directory is None:
         return
@@ -209,10 +306,12 @@ def store(directory: Path, key: str, name: str, data: bytes, import_path, diags:
     if deps is None:
         return
     import tempfile
-    where = directory / _FORMAT
     try:
-        if not where.is_dir():
-            _make(directory)
+        where = _entries(directory) or _make(directory)
+        if where is None:
+            return
+        # mkstemp creates with O_EXCL (and O_NOFOLLOW where there is one), mode 0600; the rename
+        # replaces whatever is at the entry's name, a symlink too, and never writes through it.
         fd, tmp = tempfile.mkstemp(dir=where, prefix=".tmp-", suffix=".json")
         try:
             with os.fdopen(fd, "w", encoding="utf-8", errors="surrogateescape") as f:
@@ -221,15 +320,31 @@ def store(directory: Path, key: str, name: str, data: bytes, import_path, diags:
         except BaseException:
             os.unlink(tmp)
             raise
-    except OSError:
+    except (OSError, ValueError):
         pass            # a cache that cannot be written is no cache; the run goes on
 
 
-def _make(directory: Path) -> None:
-    (directory / _FORMAT).mkdir(parents=True, exist_ok=True)
+def _make(directory: Path) -> Optional[Path]:
+    """Make the cache directory and its folder of entries (0700), and tag it;
+    the folder, or None where what is there is not private (see _entries)."""
+    directory.mkdir(mode=0o700, parents=True, exist_ok=True)
+    if not _private(os.stat(directory)):
+        return None
     # As other tools' caches: backup tools and git leave it alone.
-    for name, text in (("CACHEDIR.TAG", "Signature: 8a477f597d28d172789f06886806bc55\n# matc lint cache\n"),
-                       (".gitignore", "*\n")):
-        p = directory / name
-        if not p.exists():
-            p.write_text(text, encoding="ascii")
+    for tag, text in (("CACHEDIR.TAG", "Signature: 8a477f597d28d172789f06886806bc55\n# matc lint cache\n"),
+                      (".gitignore", "*\n")):
+        _create(directory / tag, text.encode("ascii"))
+    with contextlib.suppress(FileExistsError):
+        (directory / _FORMAT).mkdir(mode=0o700)
+    return _entries(directory)
+
+
+def _create(path: Path, data: bytes) -> None:
+    """Write a new file ``path``; nothing when anything is there already, a
+    symlink (dangling too) included: O_EXCL never follows one."""
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | _NOFOLLOW | getattr(os, "O_BINARY", 0), 0o644)
+    except FileExistsError:
+        return
+    with open(fd, "wb") as f:
+        f.write(data)
