@@ -125,7 +125,7 @@ def one_file(d: Path, env: dict, repeat: int) -> None:
     commands = {"matc lint (cold)": matc + ["--no-cache", str(mat)], "matc lint (warm)": matc + [str(mat)]}
     if mx:
         commands["mxvalidate"] = mx + [str(mtlx)]
-    for cmd in commands.values():         # warm the page cache, lark's grammar cache and the lint cache
+    for cmd in commands.values():         # warm the page cache and the lint cache
         _, _, p = run(cmd, env)
         if p.returncode != 0 or "not a valid" in p.stdout:
             print(f"warning: {' '.join(cmd)} exited {p.returncode}: {p.stdout.strip()} {p.stderr.strip()}")

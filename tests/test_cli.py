@@ -538,7 +538,7 @@ def test_deep_input_beyond_the_limit_is_refused_with_e109(tmp_path):
 # --------------------------------------------------------------------------- timing
 
 def test_lint_one_file_wall_time(capsys):
-    matc_process("lint", MARBLE)           # warm the grammar cache
+    matc_process("lint", MARBLE)           # warm the page cache and the lint cache
     t0 = time.perf_counter()
     r = matc_process("lint", MARBLE)
     wall = time.perf_counter() - t0

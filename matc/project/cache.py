@@ -289,7 +289,7 @@ def load(directory: Optional[Path], key: str) -> Optional[list[Diagnostic]]:
     return [_decode(v) for v in entry["diags"]]
 
 
-#: Larger than any entry matc writes for an input of MAX_TEXT_BYTES; a larger file is a miss.
+#: A larger entry is a miss (its file is linted again): reading one never takes unbounded memory.
 _MAX_ENTRY_BYTES = 4 * MAX_TEXT_BYTES
 #: Where there is no O_NOFOLLOW (Windows), what is at an entry's name is only ever renamed over, never opened for writing.
 _NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
