@@ -339,7 +339,7 @@ def _spoiled(entry: dict, path: str, value):
     ("diags/0/s/1", "2"), ("diags/0/s/2", 10.5), ("diags/0/s/1", -5), ("diags/0/s/3", True),
     ("diags/0/s", ["a.mat", 2]), ("diags/0/s", "a.mat:2:10"), ("diags/0/s/0", 7),
     ("diags/0/n", [["x", ["a.mat", 1]]]), ("diags/0/n", "x"), ("diags/0/n", [[1, None]]), ("diags/0/n", [["x"]]),
-    ("diags/0/v", 7), ("diags/0/v", True), ("diags/0/v", "1"), ("diags/0/x", "bogus"), ("diags/0/x", 3),
+    ("diags/0/v", 7), ("diags/0/v", True), ("diags/0/v", "1"), ("diags/0/x", "bogus"), ("diags/0/x", 3), ("diags/0/x", [1]),
     ("diags/0", 5), ("diags", {}), ("diags", None), ("deps", [[]]), ("deps", [[5], []]), ("deps", [[], [[1, 2]]]),
     ("deps", [[], [["p"]]]), ("deps", "-"), ("extra", 1),
 ])

@@ -18,7 +18,9 @@ is not cached (its imports cannot be known without parsing it).
 Entries are JSON (never pickle: a cache directory is not trusted code),
 each written to a temporary file in the cache directory and renamed into
 place, so concurrent runs see a whole entry or none; any entry that cannot
-be read is a miss, and a cache that cannot be written is no cache.
+be read, or holds anything but what matc writes, is a miss, and a cache that
+cannot be written is no cache.  The folders are used only while they are
+the user's alone (_entries), and nothing is opened through a symlink.
 """
 from __future__ import annotations
 
@@ -216,7 +218,7 @@ def _is_diagnostic(v) -> bool:
             and type(v["n"]) is list
             and all(type(n) is list and len(n) == 2 and _is_str(n[0]) and _is_span(n[1]) for n in v["n"])
             and (v["v"] is None or (type(v["v"]) is int and v["v"] in _SEVERITIES))
-            and (v["x"] is None or v["x"] in _EXIT_CLASSES))
+            and (v["x"] is None or (_is_str(v["x"]) and v["x"] in _EXIT_CLASSES)))
 
 
 def _is_entry(v) -> bool:
