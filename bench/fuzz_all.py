@@ -20,7 +20,11 @@ every run must keep (README "Exit status"; issue 8):
     python bench/fuzz_all.py --reader bytes --case 1234          # replay one case, verbosely
 
 Readers: bytes (protocol streams), json (matc JSON), vml, mat (.mat source),
-scene (scene files), cli (command lines).  Each case is generated from
+scene (scene files), cli (command lines), and what a project brings besides
+its materials (bench/fuzz_project.py): config (matc.toml, pyproject.toml and
+build manifests), cache (lint cache entries, mutated between two lints),
+builtin (math built-ins at the numeric extremes, any --approx-error) and fix
+(lint --fix/--diff; a second --fix must change nothing).  Each case is generated from
 (seed, reader, index) alone, so a failure is replayed with --case.  Cases run
 in one worker process per reader (fork); the parent kills a worker whose case
 runs past the timeout and goes on with the next case.  A failing input is
@@ -51,8 +55,9 @@ sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "bench"))      # a fork server's workers import this module by name
 
 import robust_support as rs  # noqa: E402
+import fuzz_project as fp  # noqa: E402
 
-READERS = ("bytes", "json", "vml", "mat", "scene", "cli")
+READERS = ("bytes", "json", "vml", "mat", "scene", "cli", "config", "cache", "builtin", "fix")
 SECRET = "MATC_FUZZ_SECRET_7c1e9f"
 SECONDS_PER_MIB = 60.0     # time allowed per MiB of input on top of --timeout (a loaded 2-core machine)     # put in the environment; must never be printed
 
@@ -186,6 +191,10 @@ class Case:
     outputs: tuple = ()                             # relative paths the run may write
     text_stdout: bool = True                        # check stdout for raw controls
     primary: str | None = None                      # the file a minimiser may shrink
+    env: dict = field(default_factory=dict)         # environment of the runs (relative paths: in the case dir)
+    warmup: tuple = ()                              # command lines run first, unwatched (a cache to fill)
+    cache_seed: int | None = None                   # mutate what the warm-up left in $MATC_CACHE_DIR
+    again: bool = False                             # run twice: the second run must change nothing
 
 
 def _material_command(rng: random.Random, path: str, kind: str) -> tuple[list, tuple, bool]:
@@ -649,6 +658,8 @@ def gen_cli_case(rng: random.Random, index: int) -> Case:
 
 
 GENERATORS = {"bytes": gen_bytes, "json": gen_json, "vml": gen_vml, "mat": gen_mat}
+PROJECT_GENERATORS = {"config": fp.gen_config_case, "cache": fp.gen_cache_case, "builtin": fp.gen_builtin_case,
+                      "fix": fp.gen_fix_case}
 
 
 def make_case(reader: str, seed: int, index: int, seeds: Seeds) -> Case:
@@ -657,6 +668,9 @@ def make_case(reader: str, seed: int, index: int, seeds: Seeds) -> Case:
         return gen_scene_case(rng, index)
     if reader == "cli":
         return gen_cli_case(rng, index)
+    if reader in PROJECT_GENERATORS:
+        gen = PROJECT_GENERATORS[reader]
+        return gen(rng, index, seeds) if reader == "fix" else gen(rng, index)
     data, ext = GENERATORS[reader](rng, seeds)
     return case_for_input(reader, index, rng, data, ext)
 
@@ -714,10 +728,18 @@ def execute(case: Case, case_dir: Path) -> list:
     if case.reader == "cli":
         make_fixtures(case_dir)
     for rel, data in case.files.items():
+        (case_dir / rel).parent.mkdir(parents=True, exist_ok=True)
         (case_dir / rel).write_bytes(data)
-    before = rs.snapshot(case_dir)
-    run = rs.run_inprocess(case.argv, case.stdin)
-    after = rs.snapshot(case_dir)
+    with _environment({k: str(case_dir / v) for k, v in case.env.items()}):
+        for argv in case.warmup:
+            rs.run_inprocess(argv, case.stdin)
+        if case.cache_seed is not None:
+            _mutate_cache(case, case_dir)
+        before = rs.snapshot(case_dir)
+        run = rs.run_inprocess(case.argv, case.stdin)
+        after = rs.snapshot(case_dir)
+        again = rs.run_inprocess(case.argv, case.stdin) if case.again and run.status in (0, 1) else None
+        after_again = rs.snapshot(case_dir) if again else after
     input_bytes = sum(len(d) for d in case.files.values()) + len(case.stdin) + sum(len(a) for a in case.argv)
     image_outputs = [o for o in case.outputs if o.endswith((".exr", ".png"))]
     # Only outputs the run wrote count: fmt may rewrite its inputs, but one it
@@ -728,10 +750,45 @@ def execute(case: Case, case_dir: Path) -> list:
     changed = [c for c in rs.touched(before, after, case.outputs) if not _bitmap_image(c, case)]
     if changed:
         found.append(("touched", "; ".join(changed)[:300]))
+    if again is not None:
+        found += [(k, "second run: " + d) for k, d in rs.problems(again, input_bytes, 0, check_stdout_controls=True)
+                  if k != "unbounded"]
+        moved = [c for c in rs.touched(after, after_again, ()) if not c.endswith("'cache'")]
+        if moved:
+            found.append(("unstable", "a second run changed " + "; ".join(moved)[:300]))
     name = rs.leaks(run, [SECRET] + _ENVIRONMENT)
     if name:
         found.append(("leak", f"the environment variable {name} is in the output"))
     return found
+
+
+@contextlib.contextmanager
+def _environment(env: dict):
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _mutate_cache(case: Case, case_dir: Path) -> None:
+    """Change each entry the warm-up wrote into the cache directory (and
+    plant a pickle where matc might look for one)."""
+    rng = random.Random(case.cache_seed)
+    cache = case_dir / case.env["MATC_CACHE_DIR"]
+    entries = sorted(p for p in cache.rglob("*") if p.is_file() and not p.is_symlink()) if cache.is_dir() else []
+    for p in entries:
+        if rng.random() < 0.8:
+            p.write_bytes(fp.mutate_entry(rng, p.read_bytes()))
+    if rng.random() < 0.2:
+        cache.mkdir(parents=True, exist_ok=True)
+        (cache / rng.choice(("matc-grammar.lark-cache", "grammar.lark-cache", "x.pickle"))).write_bytes(
+            fp.pickle_payload())
 
 
 def _bitmap_image(change: str, case: Case) -> bool:
@@ -959,7 +1016,8 @@ def replay(reader: str, seed: int, index: int) -> int:
         os.chdir(d)
         try:
             found = execute(case, d)
-            run = rs.run_inprocess(case.argv, case.stdin)
+            with _environment({k: str(d / v) for k, v in case.env.items()}):
+                run = rs.run_inprocess(case.argv, case.stdin)
         finally:
             os.chdir(cwd)
     print("argv:", case.argv)
