@@ -41,7 +41,6 @@ import multiprocessing
 import os
 import random
 import re
-import shutil
 import sys
 import tempfile
 import time
@@ -704,12 +703,26 @@ def make_fixtures(case_dir: Path) -> None:
 
 
 def clear_dir(d: Path) -> None:
-    for p in list(d.iterdir()) if d.exists() else []:
-        if p.is_dir() and not p.is_symlink():
-            shutil.rmtree(p, ignore_errors=True)
-        else:
-            with contextlib.suppress(OSError):
-                p.unlink()
+    """Empty ``d``, deepest entries first (shutil.rmtree recurses, and a case
+    may be 1,100 folders deep)."""
+    if not d.exists():
+        return
+    dirs, todo = [], [str(d)]
+    while todo:
+        top = todo.pop()
+        with contextlib.suppress(OSError):
+            for n in os.listdir(top):
+                full = os.path.join(top, n)
+                if os.path.isdir(full) and not os.path.islink(full):
+                    dirs.append(full)
+                    todo.append(full)
+                else:
+                    with contextlib.suppress(OSError):
+                        os.unlink(full)
+    for full in reversed(dirs):
+        with contextlib.suppress(OSError):
+            os.chmod(full, 0o700)
+            os.rmdir(full)
 
 
 def _output_bytes(case_dir: Path, outputs) -> int:
@@ -728,7 +741,7 @@ def execute(case: Case, case_dir: Path) -> list:
     if case.reader == "cli":
         make_fixtures(case_dir)
     for rel, data in case.files.items():
-        (case_dir / rel).parent.mkdir(parents=True, exist_ok=True)
+        _make_dirs(case_dir, rel.split("/")[:-1])
         (case_dir / rel).write_bytes(data)
     with _environment({k: str(case_dir / v) for k, v in case.env.items()}):
         for argv in case.warmup:
@@ -760,6 +773,15 @@ def execute(case: Case, case_dir: Path) -> list:
     if name:
         found.append(("leak", f"the environment variable {name} is in the output"))
     return found
+
+
+def _make_dirs(top: Path, parts: list) -> None:
+    """mkdir -p, a folder at a time (pathlib's recursion fails 1,100 deep)."""
+    d = str(top)
+    for part in parts:
+        d = os.path.join(d, part)
+        if not os.path.isdir(d):
+            os.mkdir(d)
 
 
 @contextlib.contextmanager
@@ -948,7 +970,7 @@ def _record(tally: Tally, reader, index, found, small, failures_dir, seed, seeds
     d = failures_dir / f"{reader}-{index}-{found[0][0]}"
     d.mkdir(parents=True, exist_ok=True)
     for rel, data in case.files.items():
-        (d / rel.replace("/", "_")).write_bytes(data)
+        (d / _flat_name(rel)).write_bytes(data)
     if case.stdin:
         (d / "stdin").write_bytes(case.stdin)
     if small is not None:
@@ -959,6 +981,13 @@ def _record(tally: Tally, reader, index, found, small, failures_dir, seed, seeds
                                              "found": found,
                                              "replay": f"python bench/fuzz_all.py --seed {seed} --reader {reader} "
                                                        f"--case {index}"}, indent=1))
+
+
+def _flat_name(rel: str) -> str:
+    """A case file's path as one file name a file system takes (a path 1,100
+    folders deep is shortened to its ends)."""
+    flat = rel.replace("/", "_")
+    return flat if len(flat) <= 120 else f"{flat[:50]}...{flat[-50:]}"
 
 
 def signature(reader: str, kind: str, detail: str) -> tuple:
@@ -1002,6 +1031,7 @@ def fuzz(readers=READERS, count: int = 600, seed: int = 1, budget: float | None 
         for r in readers:
             run_reader(r, seed, per, None if budget is None else budget / len(readers), timeout, scratch,
                        memory_gib, Path(failures_dir) if failures_dir else None, tally, minimise, start)
+        clear_dir(Path(scratch))
     return tally
 
 
@@ -1020,6 +1050,7 @@ def replay(reader: str, seed: int, index: int) -> int:
                 run = rs.run_inprocess(case.argv, case.stdin)
         finally:
             os.chdir(cwd)
+            clear_dir(d)
     print("argv:", case.argv)
     for rel, data in case.files.items():
         print(f"{rel}: {len(data)} bytes: {data[:300]!r}")

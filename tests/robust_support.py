@@ -347,14 +347,21 @@ def _fingerprint(p: Path, st: os.stat_result):
 
 def snapshot(root) -> dict:
     """Every entry under ``root`` (links not followed): kind, mode, size, mtime,
-    inode, a hash of small regular files, a link's target."""
-    root = Path(root)
+    inode, a hash of small regular files, a link's target.  The walk keeps
+    its own stack: os.walk recurses, and a tree 1,100 folders deep is a case."""
+    root_b = os.fsencode(Path(root))
     seen = {}
-    for dirpath, dirnames, filenames in os.walk(os.fsencode(root)):
-        for n in dirnames + filenames:
-            p = Path(os.fsdecode(os.path.join(dirpath, n)))
-            with contextlib.suppress(OSError):
-                seen[os.fsdecode(os.path.relpath(os.fsencode(p), os.fsencode(root)))] = _fingerprint(p, p.lstat())
+    todo = [root_b]
+    while todo:
+        d = todo.pop()
+        with contextlib.suppress(OSError):
+            for n in sorted(os.listdir(d)):
+                full = os.path.join(d, n)
+                with contextlib.suppress(OSError):
+                    st = os.lstat(full)
+                    seen[os.fsdecode(os.path.relpath(full, root_b))] = _fingerprint(Path(os.fsdecode(full)), st)
+                    if stat.S_ISDIR(st.st_mode):
+                        todo.append(full)
     return seen
 
 
