@@ -15,7 +15,7 @@ every run must keep (README "Exit status"; issue 8):
   lower, decompile, format and re-check: that is slow, not hung);
 - no file touched in the scratch directory but the requested outputs.
 
-    python bench/fuzz_all.py --count 100000 --seed 1
+    python bench/fuzz_all.py --count 100000 --seed 1 --jobs 2
     python bench/fuzz_all.py --reader mat --budget 60 --failures /tmp/fuzz-failures
     python bench/fuzz_all.py --reader bytes --case 1234          # replay one case, verbosely
 
@@ -1023,15 +1023,39 @@ def report(tally: Tally, out=sys.stdout) -> None:
 
 
 def fuzz(readers=READERS, count: int = 600, seed: int = 1, budget: float | None = None, timeout: float = 10.0,
-         memory_gib: float = 4.0, failures_dir=None, minimise: bool = False, start: int = 0) -> Tally:
-    """Run ``count`` cases (split evenly over ``readers``); the tally."""
-    tally = Tally()
+         memory_gib: float = 4.0, failures_dir=None, minimise: bool = False, start: int = 0,
+         jobs: int = 1) -> Tally:
+    """Run ``count`` cases (split evenly over ``readers``); the tally.  With
+    ``jobs`` > 1, each reader's cases are cut into chunks that ``jobs``
+    workers run side by side (each chunk in its own scratch folder)."""
     per = max(1, count // len(readers))
+    size = per if jobs <= 1 else max(1, min(per, 500))
+    chunks = [(r, s0, min(size, start + per - s0)) for r in readers for s0 in range(start, start + per, size)]
+    share = None if budget is None else budget * max(1, jobs) / len(chunks)
+    failures = Path(failures_dir) if failures_dir else None
+
+    def run(chunk, scratch) -> Tally:
+        r, s0, n = chunk
+        part = Tally()
+        d = Path(scratch) / f"{r}-{s0}"
+        d.mkdir()
+        run_reader(r, seed, n, share, timeout, str(d), memory_gib, failures, part, minimise, s0)
+        return part
+
+    tally = Tally()
     with tempfile.TemporaryDirectory(prefix="matc-fuzz-") as scratch:
-        for r in readers:
-            run_reader(r, seed, per, None if budget is None else budget / len(readers), timeout, scratch,
-                       memory_gib, Path(failures_dir) if failures_dir else None, tally, minimise, start)
+        if jobs <= 1:
+            parts = [run(c, scratch) for c in chunks]
+        else:
+            from concurrent.futures import ThreadPoolExecutor   # the threads only wait on their workers' pipes
+            with ThreadPoolExecutor(max_workers=jobs) as pool:
+                parts = list(pool.map(lambda c: run(c, scratch), chunks))
         clear_dir(Path(scratch))
+    for part in parts:
+        tally.cases.update(part.cases)
+        tally.outcomes.update(part.outcomes)
+        tally.failures += part.failures
+        tally.seconds.update(part.seconds)
     return tally
 
 
@@ -1073,12 +1097,14 @@ def main(argv=None) -> int:
     ap.add_argument("--minimise", action="store_true", help="shrink each failing input (a few seconds each)")
     ap.add_argument("--start", type=int, default=0, help="first case index")
     ap.add_argument("--case", type=int, help="replay this one case of --reader, verbosely")
+    ap.add_argument("-j", "--jobs", type=int, default=1, help="cases run side by side (chunks of 500 a reader)")
     a = ap.parse_args(argv)
     readers = tuple(a.reader) if a.reader else READERS
     if a.case is not None:
         return replay(readers[0], a.seed, a.case)
     t0 = time.monotonic()
-    tally = fuzz(readers, a.count, a.seed, a.budget, a.timeout, a.memory_gib, a.failures, a.minimise, a.start)
+    tally = fuzz(readers, a.count, a.seed, a.budget, a.timeout, a.memory_gib, a.failures, a.minimise, a.start,
+                 a.jobs)
     report(tally)
     print(f"{sum(tally.cases.values())} cases in {time.monotonic() - t0:.0f} s, seed {a.seed}: "
           f"{tally.failed()} failures")
