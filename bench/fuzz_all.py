@@ -15,12 +15,16 @@ every run must keep (README "Exit status"; issue 8):
   lower, decompile, format and re-check: that is slow, not hung);
 - no file touched in the scratch directory but the requested outputs.
 
-    python bench/fuzz_all.py --count 100000 --seed 1
+    python bench/fuzz_all.py --count 100000 --seed 1 --jobs 2
     python bench/fuzz_all.py --reader mat --budget 60 --failures /tmp/fuzz-failures
     python bench/fuzz_all.py --reader bytes --case 1234          # replay one case, verbosely
 
 Readers: bytes (protocol streams), json (matc JSON), vml, mat (.mat source),
-scene (scene files), cli (command lines).  Each case is generated from
+scene (scene files), cli (command lines), and what a project brings besides
+its materials (bench/fuzz_project.py): config (matc.toml, pyproject.toml and
+build manifests), cache (lint cache entries, mutated between two lints),
+builtin (math built-ins at the numeric extremes, any --approx-error) and fix
+(lint --fix/--diff; a second --fix must change nothing).  Each case is generated from
 (seed, reader, index) alone, so a failure is replayed with --case.  Cases run
 in one worker process per reader (fork); the parent kills a worker whose case
 runs past the timeout and goes on with the next case.  A failing input is
@@ -37,7 +41,6 @@ import multiprocessing
 import os
 import random
 import re
-import shutil
 import sys
 import tempfile
 import time
@@ -51,8 +54,9 @@ sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "bench"))      # a fork server's workers import this module by name
 
 import robust_support as rs  # noqa: E402
+import fuzz_project as fp  # noqa: E402
 
-READERS = ("bytes", "json", "vml", "mat", "scene", "cli")
+READERS = ("bytes", "json", "vml", "mat", "scene", "cli", "config", "cache", "builtin", "fix")
 SECRET = "MATC_FUZZ_SECRET_7c1e9f"
 SECONDS_PER_MIB = 60.0     # time allowed per MiB of input on top of --timeout (a loaded 2-core machine)     # put in the environment; must never be printed
 
@@ -186,6 +190,10 @@ class Case:
     outputs: tuple = ()                             # relative paths the run may write
     text_stdout: bool = True                        # check stdout for raw controls
     primary: str | None = None                      # the file a minimiser may shrink
+    env: dict = field(default_factory=dict)         # environment of the runs (relative paths: in the case dir)
+    warmup: tuple = ()                              # command lines run first, unwatched (a cache to fill)
+    cache_seed: int | None = None                   # mutate what the warm-up left in $MATC_CACHE_DIR
+    again: bool = False                             # run twice: the second run must change nothing
 
 
 def _material_command(rng: random.Random, path: str, kind: str) -> tuple[list, tuple, bool]:
@@ -649,6 +657,8 @@ def gen_cli_case(rng: random.Random, index: int) -> Case:
 
 
 GENERATORS = {"bytes": gen_bytes, "json": gen_json, "vml": gen_vml, "mat": gen_mat}
+PROJECT_GENERATORS = {"config": fp.gen_config_case, "cache": fp.gen_cache_case, "builtin": fp.gen_builtin_case,
+                      "fix": fp.gen_fix_case}
 
 
 def make_case(reader: str, seed: int, index: int, seeds: Seeds) -> Case:
@@ -657,6 +667,9 @@ def make_case(reader: str, seed: int, index: int, seeds: Seeds) -> Case:
         return gen_scene_case(rng, index)
     if reader == "cli":
         return gen_cli_case(rng, index)
+    if reader in PROJECT_GENERATORS:
+        gen = PROJECT_GENERATORS[reader]
+        return gen(rng, index, seeds) if reader == "fix" else gen(rng, index)
     data, ext = GENERATORS[reader](rng, seeds)
     return case_for_input(reader, index, rng, data, ext)
 
@@ -690,12 +703,26 @@ def make_fixtures(case_dir: Path) -> None:
 
 
 def clear_dir(d: Path) -> None:
-    for p in list(d.iterdir()) if d.exists() else []:
-        if p.is_dir() and not p.is_symlink():
-            shutil.rmtree(p, ignore_errors=True)
-        else:
-            with contextlib.suppress(OSError):
-                p.unlink()
+    """Empty ``d``, deepest entries first (shutil.rmtree recurses, and a case
+    may be 1,100 folders deep)."""
+    if not d.exists():
+        return
+    dirs, todo = [], [str(d)]
+    while todo:
+        top = todo.pop()
+        with contextlib.suppress(OSError):
+            for n in os.listdir(top):
+                full = os.path.join(top, n)
+                if os.path.isdir(full) and not os.path.islink(full):
+                    dirs.append(full)
+                    todo.append(full)
+                else:
+                    with contextlib.suppress(OSError):
+                        os.unlink(full)
+    for full in reversed(dirs):
+        with contextlib.suppress(OSError):
+            os.chmod(full, 0o700)
+            os.rmdir(full)
 
 
 def _output_bytes(case_dir: Path, outputs) -> int:
@@ -714,10 +741,18 @@ def execute(case: Case, case_dir: Path) -> list:
     if case.reader == "cli":
         make_fixtures(case_dir)
     for rel, data in case.files.items():
+        _make_dirs(case_dir, rel.split("/")[:-1])
         (case_dir / rel).write_bytes(data)
-    before = rs.snapshot(case_dir)
-    run = rs.run_inprocess(case.argv, case.stdin)
-    after = rs.snapshot(case_dir)
+    with _environment({k: str(case_dir / v) for k, v in case.env.items()}):
+        for argv in case.warmup:
+            rs.run_inprocess(argv, case.stdin)
+        if case.cache_seed is not None:
+            _mutate_cache(case, case_dir)
+        before = rs.snapshot(case_dir)
+        run = rs.run_inprocess(case.argv, case.stdin)
+        after = rs.snapshot(case_dir)
+        again = rs.run_inprocess(case.argv, case.stdin) if case.again and run.status in (0, 1) else None
+        after_again = rs.snapshot(case_dir) if again else after
     input_bytes = sum(len(d) for d in case.files.values()) + len(case.stdin) + sum(len(a) for a in case.argv)
     image_outputs = [o for o in case.outputs if o.endswith((".exr", ".png"))]
     # Only outputs the run wrote count: fmt may rewrite its inputs, but one it
@@ -728,10 +763,54 @@ def execute(case: Case, case_dir: Path) -> list:
     changed = [c for c in rs.touched(before, after, case.outputs) if not _bitmap_image(c, case)]
     if changed:
         found.append(("touched", "; ".join(changed)[:300]))
+    if again is not None:
+        found += [(k, "second run: " + d) for k, d in rs.problems(again, input_bytes, 0, check_stdout_controls=True)
+                  if k != "unbounded"]
+        moved = [c for c in rs.touched(after, after_again, ()) if not c.endswith("'cache'")]
+        if moved:
+            found.append(("unstable", "a second run changed " + "; ".join(moved)[:300]))
     name = rs.leaks(run, [SECRET] + _ENVIRONMENT)
     if name:
         found.append(("leak", f"the environment variable {name} is in the output"))
     return found
+
+
+def _make_dirs(top: Path, parts: list) -> None:
+    """mkdir -p, a folder at a time (pathlib's recursion fails 1,100 deep)."""
+    d = str(top)
+    for part in parts:
+        d = os.path.join(d, part)
+        if not os.path.isdir(d):
+            os.mkdir(d)
+
+
+@contextlib.contextmanager
+def _environment(env: dict):
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _mutate_cache(case: Case, case_dir: Path) -> None:
+    """Change each entry the warm-up wrote into the cache directory (and
+    plant a pickle where matc might look for one)."""
+    rng = random.Random(case.cache_seed)
+    cache = case_dir / case.env["MATC_CACHE_DIR"]
+    entries = sorted(p for p in cache.rglob("*") if p.is_file() and not p.is_symlink()) if cache.is_dir() else []
+    for p in entries:
+        if rng.random() < 0.8:
+            p.write_bytes(fp.mutate_entry(rng, p.read_bytes()))
+    if rng.random() < 0.2:
+        cache.mkdir(parents=True, exist_ok=True)
+        (cache / rng.choice(("matc-grammar.lark-cache", "grammar.lark-cache", "x.pickle"))).write_bytes(
+            fp.pickle_payload())
 
 
 def _bitmap_image(change: str, case: Case) -> bool:
@@ -891,7 +970,7 @@ def _record(tally: Tally, reader, index, found, small, failures_dir, seed, seeds
     d = failures_dir / f"{reader}-{index}-{found[0][0]}"
     d.mkdir(parents=True, exist_ok=True)
     for rel, data in case.files.items():
-        (d / rel.replace("/", "_")).write_bytes(data)
+        (d / _flat_name(rel)).write_bytes(data)
     if case.stdin:
         (d / "stdin").write_bytes(case.stdin)
     if small is not None:
@@ -902,6 +981,13 @@ def _record(tally: Tally, reader, index, found, small, failures_dir, seed, seeds
                                              "found": found,
                                              "replay": f"python bench/fuzz_all.py --seed {seed} --reader {reader} "
                                                        f"--case {index}"}, indent=1))
+
+
+def _flat_name(rel: str) -> str:
+    """A case file's path as one file name a file system takes (a path 1,100
+    folders deep is shortened to its ends)."""
+    flat = rel.replace("/", "_")
+    return flat if len(flat) <= 120 else f"{flat[:50]}...{flat[-50:]}"
 
 
 def signature(reader: str, kind: str, detail: str) -> tuple:
@@ -937,14 +1023,39 @@ def report(tally: Tally, out=sys.stdout) -> None:
 
 
 def fuzz(readers=READERS, count: int = 600, seed: int = 1, budget: float | None = None, timeout: float = 10.0,
-         memory_gib: float = 4.0, failures_dir=None, minimise: bool = False, start: int = 0) -> Tally:
-    """Run ``count`` cases (split evenly over ``readers``); the tally."""
-    tally = Tally()
+         memory_gib: float = 4.0, failures_dir=None, minimise: bool = False, start: int = 0,
+         jobs: int = 1) -> Tally:
+    """Run ``count`` cases (split evenly over ``readers``); the tally.  With
+    ``jobs`` > 1, each reader's cases are cut into chunks that ``jobs``
+    workers run side by side (each chunk in its own scratch folder)."""
     per = max(1, count // len(readers))
+    size = per if jobs <= 1 else max(1, min(per, 500))
+    chunks = [(r, s0, min(size, start + per - s0)) for r in readers for s0 in range(start, start + per, size)]
+    share = None if budget is None else budget * max(1, jobs) / len(chunks)
+    failures = Path(failures_dir) if failures_dir else None
+
+    def run(chunk, scratch) -> Tally:
+        r, s0, n = chunk
+        part = Tally()
+        d = Path(scratch) / f"{r}-{s0}"
+        d.mkdir()
+        run_reader(r, seed, n, share, timeout, str(d), memory_gib, failures, part, minimise, s0)
+        return part
+
+    tally = Tally()
     with tempfile.TemporaryDirectory(prefix="matc-fuzz-") as scratch:
-        for r in readers:
-            run_reader(r, seed, per, None if budget is None else budget / len(readers), timeout, scratch,
-                       memory_gib, Path(failures_dir) if failures_dir else None, tally, minimise, start)
+        if jobs <= 1:
+            parts = [run(c, scratch) for c in chunks]
+        else:
+            from concurrent.futures import ThreadPoolExecutor   # the threads only wait on their workers' pipes
+            with ThreadPoolExecutor(max_workers=jobs) as pool:
+                parts = list(pool.map(lambda c: run(c, scratch), chunks))
+        clear_dir(Path(scratch))
+    for part in parts:
+        tally.cases.update(part.cases)
+        tally.outcomes.update(part.outcomes)
+        tally.failures += part.failures
+        tally.seconds.update(part.seconds)
     return tally
 
 
@@ -959,9 +1070,11 @@ def replay(reader: str, seed: int, index: int) -> int:
         os.chdir(d)
         try:
             found = execute(case, d)
-            run = rs.run_inprocess(case.argv, case.stdin)
+            with _environment({k: str(d / v) for k, v in case.env.items()}):
+                run = rs.run_inprocess(case.argv, case.stdin)
         finally:
             os.chdir(cwd)
+            clear_dir(d)
     print("argv:", case.argv)
     for rel, data in case.files.items():
         print(f"{rel}: {len(data)} bytes: {data[:300]!r}")
@@ -984,12 +1097,14 @@ def main(argv=None) -> int:
     ap.add_argument("--minimise", action="store_true", help="shrink each failing input (a few seconds each)")
     ap.add_argument("--start", type=int, default=0, help="first case index")
     ap.add_argument("--case", type=int, help="replay this one case of --reader, verbosely")
+    ap.add_argument("-j", "--jobs", type=int, default=1, help="cases run side by side (chunks of 500 a reader)")
     a = ap.parse_args(argv)
     readers = tuple(a.reader) if a.reader else READERS
     if a.case is not None:
         return replay(readers[0], a.seed, a.case)
     t0 = time.monotonic()
-    tally = fuzz(readers, a.count, a.seed, a.budget, a.timeout, a.memory_gib, a.failures, a.minimise, a.start)
+    tally = fuzz(readers, a.count, a.seed, a.budget, a.timeout, a.memory_gib, a.failures, a.minimise, a.start,
+                 a.jobs)
     report(tally)
     print(f"{sum(tally.cases.values())} cases in {time.monotonic() - t0:.0f} s, seed {a.seed}: "
           f"{tally.failed()} failures")
