@@ -115,6 +115,21 @@ def test_not_separable_albedo_is_a_warning_naming_the_fragment():
     assert res.exit_status() == 0
 
 
+def test_a_fragment_that_lowers_to_two_warns_once():
+    """saturate() is a min and a max with one span: one W710 for it, one for the ramp."""
+    text = """material m {
+        toon = ramp(saturate(light()), channel: red, mode: square) {
+            0.0: rgb(0, 0, 0)
+            0.5: rgb(1, 1, 1)
+        }
+        output color(front: toon)
+    }
+    """
+    res = baked(text, ["albedo"])
+    assert [d.code for d in res.diagnostics] == ["W710", "W710"]
+    assert ["clamp at 2:21" in d.message for d in res.diagnostics] == [True, False]
+
+
 def ramp_material(expr, scale):
     return f"""material m {{
         g = geometry("map_u", "map_v", "")

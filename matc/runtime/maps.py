@@ -161,7 +161,9 @@ def _affine_in_lighting(frag, fid, lit: set, context) -> bool:
 
 def not_separable(material: Material, root: int, context: BakeContext) -> list:
     """W710 for each fragment through which the lighting reaches ``root``
-    other than as a sum of products with it (a ramp over light(), light x light)."""
+    other than as a sum of products with it (a ramp over light(), light x light),
+    once per message and span: one call can be several fragments
+    (saturate() is a min and a max, both "clamp at L:C")."""
     order = _needed(material, root, context)
     lit = _lit(material, order, context)
     out = []
@@ -170,10 +172,12 @@ def not_separable(material: Material, root: int, context: BakeContext) -> list:
         if fid in lit and not isinstance(frag, _LIGHTING) \
                 and any(r in lit for r in read_links(frag, fid, context)) \
                 and not _affine_in_lighting(frag, fid, lit, context):
-            out.append(diag("W710", f"albedo of material '{material.name}': {describe(fid, frag, material.ids_written)}"
-                                    f" is not a sum of products with the lighting, so the colour does not "
-                                    f"separate into albedo x light; the albedo map is its value with light 1 "
-                                    f"and reflection 0", frag.span))
+            found = diag("W710", f"albedo of material '{material.name}': {describe(fid, frag, material.ids_written)}"
+                                 f" is not a sum of products with the lighting, so the colour does not "
+                                 f"separate into albedo x light; the albedo map is its value with light 1 "
+                                 f"and reflection 0", frag.span)
+            if found not in out:
+                out.append(found)
     return out
 
 
