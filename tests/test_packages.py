@@ -358,7 +358,7 @@ def test_a_package_over_one_of_its_maps_or_an_input_is_refused_by_name(tmp_path)
     maps = {"albedo": str(tmp_path / "x.gltf")}          # does not exist yet: compared by name
     with pytest.raises(MatcError) as e:
         package_problems("--gltf", str(tmp_path / "sub" / ".." / "x.gltf"), maps)
-    assert e.value.diagnostics[0].code == "E900" and "albedo map" in e.value.diagnostics[0].message
+    assert e.value.diagnostics[0].code == "E900" and "same file as" in e.value.diagnostics[0].message
     with pytest.raises(MatcError) as e:
         package_problems("--mtlx", str(tmp_path / "a.mtlx"), {"albedo": str(tmp_path / "a.png")},
                          inputs=[str(tmp_path / "a.mtlx")])

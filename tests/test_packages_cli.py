@@ -119,11 +119,31 @@ def test_a_package_over_an_input(tmp_path):
 
 
 def test_a_package_over_a_map_or_the_other_package(tmp_path):
-    os.symlink("m_albedo.png", tmp_path / "m.gltf")           # dangling: compared by name
-    assert "the albedo map's file" in _refused(tmp_path, "-o", "m_{map}.png", "--gltf", "m.gltf", code="E900")
+    os.symlink("m_albedo.png", tmp_path / "m.gltf")           # dangling: compared by where it leads
+    assert "m.gltf: it is the same file as m_albedo.png once symbolic links are followed, another output" in \
+        _refused(tmp_path, "-o", "m_{map}.png", "--gltf", "m.gltf", code="E900")
     os.symlink("p.gltf", tmp_path / "p.mtlx")
-    assert "--gltf writes it too" in _refused(tmp_path, "-o", "m_{map}.png", "--gltf", "p.gltf", "--mtlx", "p.mtlx",
-                                              code="E900")
+    assert "p.mtlx: it is the same file as p.gltf once" in \
+        _refused(tmp_path, "-o", "m_{map}.png", "--gltf", "p.gltf", "--mtlx", "p.mtlx", code="E900")
+
+
+@pytest.mark.parametrize("link, target", [("a.gltf", "b_albedo.png"), ("a_albedo.png", "b.mtlx"),
+                                          ("b.mtlx", "a.gltf"), ("b_albedo.png", "../two.mat")])
+def test_every_output_of_a_run_against_every_other_across_materials(tmp_path, link, target):
+    """One material's package or map planted as a link to another material's
+    output (or to an input) is refused before any work, naming both."""
+    src = tmp_path / "two.mat"
+    src.write_text("material b { output color(front: rgb(1, 0, 0)) }\n"
+                   "material a { output color(front: rgb(0, 1, 0)) }\n")
+    (tmp_path / "so").mkdir()
+    os.symlink(target, tmp_path / "so" / link)
+    r = _bake(tmp_path, "-o", "so/{material}_{map}.png", "--gltf", "so/{material}.gltf", "--mtlx",
+              "so/{material}.mtlx", source=str(src))
+    assert r.returncode == 2, r.stderr
+    line = next(l for l in r.stderr.splitlines() if "[E900]" in l)
+    assert f"so/{link}" in line and ("an input" in line if target == "../two.mat" else f"so/{target}" in line), line
+    assert os.listdir(tmp_path / "so") == [link]            # nothing baked, the link as it was
+    assert os.readlink(tmp_path / "so" / link) == target
 
 
 def test_a_package_needs_a_directory(tmp_path):

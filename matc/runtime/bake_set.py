@@ -178,8 +178,8 @@ def map_encoding(path: str, role: str, settings: BakeSettings, height: bool = Fa
                            mipmap=settings.mipmap)
 
 
-def _open(stack: contextlib.ExitStack, path: str, sink, settings: BakeSettings):
-    tmp = stack.enter_context(atomic_path(path))
+def _open(stack: contextlib.ExitStack, path: str, sink, settings: BakeSettings, follow_links: bool = True):
+    tmp = stack.enter_context(atomic_path(path, follow_links=follow_links))
     return ImageWriter(tmp, path, map_encoding(path, sink.role, settings, sink.height), sink.channels,
                        settings.width, settings.height, sink.meta)
 
@@ -198,9 +198,11 @@ class _Sink:
 
 def bake_set(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: Optional[dict] = None, *,
              material_name: str, source_sha256: Optional[str] = None,
-             progress: Optional[Callable[[int, int], None]] = None) -> tuple:
+             progress: Optional[Callable[[int, int], None]] = None, follow_links: bool = True) -> tuple:
     """Bake ``plan`` to ``paths`` (map -> file) or, with ``paths`` None, to
-    arrays: (TextureSet or None, {map: array} or None, seconds)."""
+    arrays: (TextureSet or None, {map: array} or None, seconds).
+    ``follow_links`` False: ``paths`` were made of a pattern, and a symlink
+    at one is replaced rather than written through (matc.system.atomic)."""
     t0 = time.perf_counter()
     W, H = settings.width, settings.height
     sinks: dict = {}
@@ -223,7 +225,7 @@ def bake_set(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: 
         try:
             for name, sink in sinks.items():
                 if paths is not None and sink.whole is None:
-                    sink.writer = _Behind(_open(stack, paths[name], sink, settings))
+                    sink.writer = _Behind(_open(stack, paths[name], sink, settings, follow_links))
                     behind.append(sink.writer)
             for y0, y1, band in set_bands(plan, settings, options):
                 for name, sink in sinks.items():
@@ -252,7 +254,7 @@ def bake_set(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: 
             return None, {n: s.whole for n, s in sinks.items()}, time.perf_counter() - t0
         for name, sink in sinks.items():
             if sink.writer is None:         # held to the end: written now, still before any rename
-                w = _open(stack, paths[name], sink, settings)
+                w = _open(stack, paths[name], sink, settings, follow_links)
                 step = max(1, BAND_POINTS // W)     # in bands, so the encoder's temporaries stay small
                 for y0 in range(0, H, step):
                     w.write(y0, min(H, y0 + step), sink.whole[y0:y0 + step])

@@ -167,7 +167,7 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
     "{material}.mtlx"), written of each material's set after it
     (matc.backends.packages); the maps they are made of are baked too, and
     everything they would refuse is refused before the first pixel."""
-    from matc.backends.packages import check_packages, usage, with_package_maps, write_packages
+    from matc.backends.packages import check_packages, usage, with_package_maps, write_package
     from matc.runtime.bake import BakeSettings, check_settings
     from matc.runtime.bake_set import ENGINE_NOTE, bake_set as bake_plan, check_paths, refuse_gl
     from matc.runtime.evaluate import check_context
@@ -201,22 +201,27 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
                                           f"to bake")])
         kinds = [option for option, _ in packages]
         maps_of = {m.name: list(with_package_maps(maps, kinds, _displaced(m, settings.side))) for m in mats}
+        packaged = package_outputs(packages, [m.name for m in mats])
+        if packages and pattern is None:
+            raise usage("a package refers to the map files it is made of: bake them to files (-o)")
+        inputs = [source_path(source), *options.files(), *got.imports]
+        outputs: list = []
         if pattern is not None:
             paths = output_paths(pattern, [m.name for m in mats], list(dict.fromkeys(sum(maps_of.values(), []))))
-            guard_outputs(list(paths.values()), [source_path(source), *options.files()])
+            # every output of the run against every other, not one material's against its own
+            outputs = [*paths.values(), *(path for m in mats for _, path in packaged[m.name])]
+            guard_outputs(outputs, inputs)
             check_paths(paths, {m: map_role(m) for m in sum(maps_of.values(), [])}, settings)
             _directories_exist(paths.values())
-        packaged = package_outputs(packages, [m.name for m in mats])
-        if packages:
-            if pattern is None:
-                raise usage("a package refers to the map files it is made of: bake them to files (-o)")
-            conventions = {"normal": {"matc:normal_convention": map_options.normal_convention}}
-            for m in mats:
-                check_packages(packaged[m.name], {k: paths[(m.name, k)] for k in maps_of[m.name]}, conventions,
-                               [source_path(source), *options.files(), *got.imports])
+        conventions = {"normal": {"matc:normal_convention": map_options.normal_convention}}
+        for m in mats if packages else ():
+            check_packages(packaged[m.name], {k: paths[(m.name, k)] for k in maps_of[m.name]}, conventions, inputs)
         shipped = source_bitmaps(source, input_format, mats)
-        if pattern is not None:
-            guard_outputs(list(paths.values()), [p for p in shipped.values() if isinstance(p, str)])
+        guard_outputs(outputs, [p for p in shipped.values() if isinstance(p, str)])
+        # a name made of a pattern's fields is matc's: a symlink found there is replaced, not
+        # followed (matc-bake(1), FILES AND COLOUR); a name given as it is follows its link
+        follow_maps = pattern is not None and not pattern_fields(pattern)
+        follow_package = {option: not pattern_fields(name) for option, name in packages}
         ctx = plane_context(sc, options, shipped, normal, view)
         plans = []
         for mat in mats:
@@ -241,10 +246,11 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
             if auto:
                 got.sampling[mat.name] = chosen.sampling
             ts, pixels, _ = bake_plan(plan, chosen, map_options, mine, material_name=mat.name,
-                                      source_sha256=sha, progress=rows)
+                                      source_sha256=sha, progress=rows, follow_links=follow_maps)
             if ts is not None:
                 written.append(ts)
-                write_packages(packaged[mat.name], ts)
+                for option, path in packaged[mat.name]:
+                    write_package(option, path, ts, follow_links=follow_package[option])
             else:
                 got.pixels[mat.name] = pixels
         got.sets = tuple(written)

@@ -8,7 +8,11 @@ What a target path is decides how it is written (see matc(1), "Outputs"):
   so a library that cannot take the real name can still write it), which is
   then renamed over the target.  An existing target keeps its mode, and its
   owner and group where that is permitted.  A symlink to a regular file
-  stays a symlink: the file it names is replaced.
+  stays a symlink: the file it names is replaced, where the name is the
+  user's own (``-o FILE``).  A name matc made (a pattern's {material} and
+  {map}, an import's bitmaps) is written with ``follow_links=False``: a
+  symlink found there was not asked for, so the file replaces the link and
+  what the link names is left alone.
 * a character device or a FIFO (``/dev/null``, ``/dev/stdout``, a named
   pipe): written through, opened without creating or renaming anything.
   When it is this process's own standard output or error, that stream is
@@ -111,26 +115,49 @@ def _is_input(st: os.stat_result) -> bool:
     return not stat.S_ISCHR(st.st_mode) and (st.st_dev, st.st_ino) in _inputs
 
 
+def _resolved(path) -> str:
+    """Where ``path`` ends up once every symbolic link is followed (also for a
+    name that does not exist yet: a dangling link names its target)."""
+    try:
+        return os.path.normcase(os.path.realpath(path))
+    except (OSError, ValueError):       # a NUL in the name: nothing to follow
+        return os.path.normcase(os.path.abspath(path))
+
+
 def guard_outputs(outputs: Iterable[Optional[str]], inputs: Iterable[Optional[str]]) -> None:
     """Before any work: note ``inputs`` and refuse (E900) an output that is one
-    of them, or two outputs that are one file, compared by identity (hard
-    links and symlinks included)."""
+    of them, or two outputs that are one file: the same path once symbolic
+    links are followed (a dangling link names a file the other output would
+    create), or the same file by identity (a hard link).  Every command that
+    writes files passes all its outputs here at once: maps, packages, every
+    material's."""
+    named = set()
     for p in inputs:
         note_input(p)
-    seen: dict[tuple[int, int], str] = {}
+        if p not in (None, "-"):
+            named.add(_resolved(p))
+    by_identity: dict[tuple[int, int], str] = {}
+    by_path: dict[str, str] = {}
     for out in outputs:
         if out in (None, "-"):
             continue
         try:
             st = os.stat(out)
         except (OSError, ValueError):
-            continue
-        if _is_input(st):
+            st = None
+        if st is not None and stat.S_ISCHR(st.st_mode):
+            continue        # /dev/null or /dev/stdout twice loses nothing
+        where = _resolved(out)
+        if (st is not None and _is_input(st)) or where in named:
             raise _input_error(out)
-        key = (st.st_dev, st.st_ino)
-        if key in seen and not stat.S_ISCHR(st.st_mode):
-            raise write_error(out, f"it is the same file as {display_path(seen[key])}, another output of this run")
-        seen[key] = out
+        other = by_path.get(where) or (by_identity.get((st.st_dev, st.st_ino)) if st is not None else None)
+        if other is not None:
+            how = " once symbolic links are followed" if os.path.islink(out) or os.path.islink(other) else ""
+            raise write_error(out, f"it is the same file as {display_path(other)}{how}, another output of "
+                                   "this run; choose another output file")
+        by_path[where] = out
+        if st is not None:
+            by_identity[(st.st_dev, st.st_ino)] = out
 
 
 def _input_error(path) -> MatcError:
@@ -298,11 +325,14 @@ def _std_stream_fd(st: os.stat_result) -> Optional[int]:
     return None
 
 
-def _target(path, in_place: bool = False) -> tuple[str, Path, Optional[os.stat_result]]:
+def _target(path, in_place: bool = False, follow_links: bool = True) -> tuple[str, Path, Optional[os.stat_result]]:
     """("file", the file to replace, its stat or None) or ("through", the path
     to open, its stat); MatcError E900 for what matc does not write.
     ``in_place``: the target is an input on purpose (matc fmt rewrites its
-    files), and only a regular file is rewritten."""
+    files), and only a regular file is rewritten.  ``follow_links`` False: a
+    symlink at ``path`` is replaced by a new file, never written through."""
+    if not follow_links and os.path.islink(path):
+        return "file", Path(path), None
     try:
         st = os.stat(path)
     except FileNotFoundError:
@@ -346,15 +376,15 @@ def _open_through(path: Path, st: os.stat_result):
 
 
 @contextlib.contextmanager
-def atomic_path(path, suffix: str = "", *, in_place: bool = False):
+def atomic_path(path, suffix: str = "", *, in_place: bool = False, follow_links: bool = True):
     """Yields a path to write the whole output to (for libraries that take a
     file name); when the body returns, that is what ``path`` holds.  For a
     regular target it is a temporary file beside it, renamed over it; for a
     device or FIFO one in the system's temporary directory, copied to it.
     ``suffix`` (default: the target's) ends the temporary name so a library
-    can tell the format.  ``in_place``: see :func:`_target`."""
+    can tell the format.  ``in_place``, ``follow_links``: see :func:`_target`."""
     with signals_raise():
-        kind, target, st = _target(path, in_place)
+        kind, target, st = _target(path, in_place, follow_links)
         if kind == "file":
             directory = target.parent
         else:
@@ -391,11 +421,12 @@ def _write_all(f, data: bytes) -> None:
     f.flush()
 
 
-def write_atomic(path, data: bytes, *, in_place: bool = False) -> None:
+def write_atomic(path, data: bytes, *, in_place: bool = False, follow_links: bool = True) -> None:
     """``data`` to ``path``: atomically for a regular file (fsync'ed before the
-    rename), straight through for a device or FIFO."""
+    rename), straight through for a device or FIFO (``follow_links``: see
+    :func:`_target`)."""
     with signals_raise():
-        kind, target, st = _target(path, in_place)
+        kind, target, st = _target(path, in_place, follow_links)
         if kind == "through":
             try:
                 with _open_through(target, st) as f:
@@ -405,7 +436,7 @@ def write_atomic(path, data: bytes, *, in_place: bool = False) -> None:
             except OSError as e:
                 raise write_error(path, _reason(e)) from e
             return
-        with atomic_path(path, in_place=in_place) as tmp:
+        with atomic_path(path, in_place=in_place, follow_links=follow_links) as tmp:
             with open(tmp, "wb") as f:
                 _write_all(f, data)
                 os.fsync(f.fileno())

@@ -82,10 +82,6 @@ def package_kind(option: str, path: str) -> str:
     return "glb" if suffix == ".glb" else kind
 
 
-def _same(a: str, b: str) -> bool:
-    return os.path.normcase(os.path.realpath(a)) == os.path.normcase(os.path.realpath(b))
-
-
 def map_problems(option: str, maps: Mapping[str, str], metadata: Mapping[str, Mapping] = {}) -> None:
     """Refuse (E901) a set of ``maps`` (map name -> its file; ``metadata``: map
     name -> what its file records) that the package ``option`` names cannot
@@ -108,17 +104,13 @@ def map_problems(option: str, maps: Mapping[str, str], metadata: Mapping[str, Ma
 def package_problems(option: str, path: str, maps: Mapping[str, str], metadata: Mapping[str, Mapping] = {},
                      inputs=()) -> None:
     """Refuse (MatcError) a package at ``path`` made of ``maps`` before anything
-    is written: a wrong suffix (E901), a path that names an input or one of
-    the maps (E900; by name, so before any of them exists), a directory that
-    is missing or not writable (E900), then what :func:`map_problems` refuses."""
-    from matc.system.atomic import write_error
+    is written: a wrong suffix (E901), a path that is an input or one of the
+    maps (E900, atomic.guard_outputs: links followed, so before any of them
+    exists), a directory that is missing or not writable (E900), then what
+    :func:`map_problems` refuses."""
+    from matc.system.atomic import guard_outputs, write_error
     kind = package_kind(option, path)
-    for name, written in maps.items():
-        if _same(path, written):
-            raise write_error(path, f"it is the {name} map's file, which the package refers to")
-    for source in inputs:
-        if source not in (None, "-") and _same(path, source):
-            raise write_error(path, "it is an input of this run; choose another output file")
+    guard_outputs([*maps.values(), path], inputs)
     directory = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(directory):
         raise write_error(path, "its directory does not exist")
@@ -165,33 +157,25 @@ def package_bytes(option: str, path: str, texture_set) -> bytes:
     return gltf_asset(texture_set, path) if kind == "gltf" else glb_asset(texture_set)
 
 
-def write_package(option: str, path: str, texture_set) -> None:
+def write_package(option: str, path: str, texture_set, *, follow_links: bool = True) -> None:
     """Check, make and atomically write one package (one file: a .gltf's buffer
-    is a data URI inside it, so the asset appears whole or not at all)."""
+    is a data URI inside it, so the asset appears whole or not at all).
+    ``follow_links`` False for a name made of a pattern (matc.system.atomic)."""
     from matc.system.atomic import write_atomic
     package_problems(option, path, {m.map: m.path for m in texture_set.maps},
                      {m.map: m.metadata for m in texture_set.maps})
-    write_atomic(path, package_bytes(option, path, texture_set))
+    write_atomic(path, package_bytes(option, path, texture_set), follow_links=follow_links)
 
 
 def check_packages(packages, maps: Mapping[str, str], metadata: Mapping[str, Mapping] = {}, inputs=()) -> None:
-    """package_problems for each (option, path) of ``packages``, E900 for two at
-    one path, and atomic.guard_outputs' refusals of what exists already (a
-    hard link to an input, say)."""
-    from matc.system.atomic import guard_outputs, write_error
-    guard_outputs([*maps.values(), *(path for _, path in packages)], inputs)
-    seen: dict = {}
+    """package_problems for each (option, path) of ``packages``, after
+    atomic.guard_outputs of them all with the maps (two packages that are
+    one file, a package over a map or an input).  A caller with several
+    sets guards every set's outputs at once first (matc.runtime.render_set)."""
+    from matc.system.atomic import guard_outputs
     for option, path in packages:
         package_kind(option, path)
-        key = os.path.normcase(os.path.realpath(path))
-        if key in seen:
-            raise write_error(path, f"{seen[key]} writes it too")
-        seen[key] = option
+    guard_outputs([*maps.values(), *(path for _, path in packages)], inputs)
     for option, path in packages:
         package_problems(option, path, maps, metadata, inputs)
 
-
-def write_packages(packages, texture_set) -> None:
-    """Each (option, path) of ``packages``, made of ``texture_set``."""
-    for option, path in packages:
-        write_package(option, path, texture_set)
