@@ -471,3 +471,88 @@ def test_bake_to_a_name_that_is_not_utf8(tmp_path, red):
     assert matc("compile", "-t", "json", red, "-o", src, cwd=tmp_path).returncode == 0
     r = matc("import", src, "-o", b"\xfe.mat", cwd=tmp_path)
     assert r.returncode == 0 and b"-> \\xfe.mat" in r.stderr, r.stderr
+
+
+# --------------------------------------------------------------------------- nothing but the outputs
+
+
+VML = Path("/work/shared/vml/texturequad.vml")
+for _up in Path(__file__).resolve().parents:
+    if (_up / "shared" / "vml" / "texturequad.vml").is_file():
+        VML = _up / "shared" / "vml" / "texturequad.vml"
+        break
+TWO = "material b { output color(front: rgb(1, 0, 0) * light()) }\nmaterial a { output color(front: rgb(0, 1, 0)) }\n"
+FIXABLE = "material m {\n    unused = rgb(1, 0, 0)\n    output color(front: rgb(0.5, 0.5, 0.5))\n}\n"
+BUILD = ('[build]\nout = "out/{material}_{map}_{size}.{ext}"\n\n'
+         '[[build.target]]\nsources = ["src/red.mat"]\nmaps = ["color"]\nsizes = ["8"]\nformats = ["png"]\n')
+#: command -> (its arguments, run in the scratch tree; the outputs it asks for: the only entries of the tree,
+#: the cache directory aside, that it may create or change).  A new command is one line.
+ONLY_OUTPUTS = {
+    "compile": ("compile -t glsl src/red.mat -o out/red.glsl --interface-out out/red.json",
+                ["out/red.glsl", "out/red.json"]),
+    "lint": ("lint src/red.mat src/ugly.mat -o out/lint.txt", ["out/lint.txt"]),
+    "lint, new cache": ("lint src/red.mat -o out/lint.txt", ["out/lint.txt"]),
+    "lint --fix": ("lint --fix src/fixable.mat", ["src/fixable.mat"]),
+    "fmt": ("fmt src/ugly.mat", ["src/ugly.mat"]),
+    "bake": ("bake src/red.mat -o out/red.png --size 8", ["out/red.png"]),
+    "bake --map": ("bake src/two.mat --map color -o out/{material}_{map}.png --gltf out/{material}.gltf "
+                   "--mtlx out/{material}.mtlx --size 8",
+                   [f"out/{m}{x}" for m in "ab" for x in ("_color.png", "_albedo.png", ".gltf", ".mtlx")]),
+    "preview": ("preview src/red.mat -o out/red-preview.png --size 16", ["out/red-preview.png"]),
+    "import": ("import src/red.json -o out/red.mat", ["out/red.mat"]),
+    "import vml": ("import src/tq.vml -o out/tq.mat", ["out/tq.mat", "out/tq.n4.exr"]),
+    "build": ("build", ["out/red_color_8x8.png", "out/.matc-build.json"]),
+}
+#: Links planted where the outputs and the cache go, each to a file outside them (existing or not).
+PLANTED = {"out/dangling.png": "../elsewhere/ghost.png", "out/existing.png": "../elsewhere/victim.png",
+           "out/dir": "../elsewhere", "out/.red.png.matc-tmp-1-0123abcd.png": "../elsewhere/victim.png",
+           "cache/CACHEDIR.TAG": "../elsewhere/ghost.tag", "cache/.gitignore": "../elsewhere/victim.png"}
+#: Links planted at names that matc makes of a pattern: replaced by the output, never written through.
+AT_MADE_NAMES = {"out/a_albedo.png": "../elsewhere/victim.png", "out/b.mtlx": "../elsewhere/ghost.mtlx",
+                 "out/tq.n4.exr": "../elsewhere/ghost.exr", "out/red_color_8x8.png": "../elsewhere/ghost8.png",
+                 "out/.matc-build.json": "../elsewhere/ghost.json"}
+
+
+def _scratch_tree(root: Path, cache_format_link: bool) -> None:
+    """src/ (inputs), out/, cache/ (MATC_CACHE_DIR) with links planted, elsewhere/
+    (what they point to), matc.toml (a build of src/red.mat).  ``cache_format_link``:
+    the cache's entry folder is a link too (else the cache makes its folder)."""
+    from matc.project.cache import _FORMAT
+    for d in ("src", "out", "cache", "elsewhere", "elsewhere/cache"):
+        (root / d).mkdir()
+    for name, text in (("red.mat", RED), ("ugly.mat", UGLY), ("two.mat", TWO), ("fixable.mat", FIXABLE)):
+        (root / "src" / name).write_text(text, encoding="utf-8")
+    (root / "matc.toml").write_text(BUILD, encoding="utf-8")
+    (root / "elsewhere" / "victim.png").write_bytes(b"not an image, and not matc's")
+    r = matc("compile", "-t", "json", "src/red.mat", "-o", "src/red.json", cwd=root)
+    assert r.returncode == 0, r.stderr
+    if VML.is_file():
+        (root / "src" / "tq.vml").write_bytes(VML.read_bytes())
+    links = {**PLANTED, **AT_MADE_NAMES, **({f"cache/{_FORMAT}": "../elsewhere/cache"} if cache_format_link else {})}
+    for link, target in links.items():
+        os.symlink(target, root / link)
+
+
+@POSIX
+@pytest.mark.parametrize("command", list(ONLY_OUTPUTS))
+def test_a_command_changes_its_outputs_and_nothing_else_not_even_through_a_planted_link(tmp_path, command):
+    """Every command, run in a scratch tree with symlinks (dangling, to a file,
+    to a directory, named like a temporary file) planted in the output and
+    cache directories, changes only the outputs it was asked for and the
+    cache's own directory, and writes through none of the links."""
+    from robust_support import snapshot, touched
+    if command == "import vml" and not VML.is_file():
+        pytest.skip("shared/vml samples not present")
+    _scratch_tree(tmp_path, cache_format_link="new cache" not in command)
+    args, outputs = ONLY_OUTPUTS[command]
+    before = snapshot(tmp_path)
+    r = matc(*shlex.split(args), cwd=tmp_path, env_extra={"MATC_CACHE_DIR": str(tmp_path / "cache")})
+    assert r.returncode == 0, r.stderr
+    after = snapshot(tmp_path)
+    assert touched(before, after, allowed=[*outputs, "cache"]) == []
+    for out in outputs:
+        assert os.path.isfile(tmp_path / out) and not os.path.islink(tmp_path / out), out
+    for link, target in PLANTED.items():
+        assert os.readlink(tmp_path / link) == target, link        # the cache's too: not its own files
+    assert sorted(os.listdir(tmp_path / "elsewhere")) == ["cache", "victim.png"]
+    assert os.listdir(tmp_path / "elsewhere" / "cache") == []

@@ -178,7 +178,8 @@ def _write(st: _Target, inflight: deque, top_up, root: str) -> Made:
         os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
         description, _ = inflight[0][2].result()
         bake_to_file(st.job.material, st.job.settings, out, st.job.context,
-                     source_sha256=st.job.source_sha256, bands=(st.engine, description, bands()))
+                     source_sha256=st.job.source_sha256, bands=(st.engine, description, bands()),
+                     follow_links=False)        # a name made of the manifest's out: a link there is replaced
         return Made(st.target.out, 0, st.report, st.inputs)
     except MatcError as e:
         return Made(st.target.out, 2, st.report + format_text(e.diagnostics))

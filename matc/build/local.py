@@ -71,7 +71,7 @@ def make_target(target: Target, root: str) -> Made:
         os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
         settings, context = bake_request(target, root)
         res = api.bake_texture(_in_root(root, target.source), out, settings=settings, material=target.material,
-                               context=context)
+                               context=context, follow_links=False)     # a name made of the manifest's out
         inputs = {_relative(root, _in_root(root, p)): h for p, h in known.items()}
         inputs.update({_relative(root, p): file_hash(p) for p in (*res.imports, *res.shipped_bitmaps)})
         return Made(target.out, res.exit_status(), format_text(res.diagnostics), inputs)

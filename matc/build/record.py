@@ -116,4 +116,5 @@ class Record:
         from matc.system.atomic import write_atomic
         Path(self.path).parent.mkdir(parents=True, exist_ok=True)
         body = {"format": FORMAT, "matc": __version__, "outputs": dict(sorted(self.entries.items()))}
-        write_atomic(self.path, (json.dumps(body, indent=1, sort_keys=True) + "\n").encode())
+        # matc's own file: a link planted at its name is replaced, never written through
+        write_atomic(self.path, (json.dumps(body, indent=1, sort_keys=True) + "\n").encode(), follow_links=False)

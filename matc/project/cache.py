@@ -211,6 +211,8 @@ def store(directory: Path, key: str, name: str, data: bytes, import_path, diags:
     import tempfile
     where = directory / _FORMAT
     try:
+        if where.is_symlink():
+            return      # planted: the cache writes in its own directory only, so this is no cache
         if not where.is_dir():
             _make(directory)
         fd, tmp = tempfile.mkstemp(dir=where, prefix=".tmp-", suffix=".json")
@@ -231,5 +233,5 @@ def _make(directory: Path) -> None:
     for name, text in (("CACHEDIR.TAG", "Signature: 8a477f597d28d172789f06886806bc55\n# matc lint cache\n"),
                        (".gitignore", "*\n")):
         p = directory / name
-        if not p.exists():
+        if not os.path.lexists(p):        # a link there, even dangling, is not followed
             p.write_text(text, encoding="ascii")

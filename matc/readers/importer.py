@@ -142,7 +142,8 @@ def _write_bitmaps(bitmaps, folder: str, stem: str, diags: list) -> dict:
         spec.attribute("matc:source", f"VML bitmap node n{bm.node_id} {display(bm.name)}")
         spec.attribute("DateTime", "")      # OpenImageIO would stamp the time: two imports must agree
         try:
-            with atomic_path(path, ".exr") as tmp:      # E900 naming ``path`` when it cannot be written
+            # E900 naming ``path`` when it cannot be written; a name matc made, so a link there is replaced
+            with atomic_path(path, ".exr", follow_links=False) as tmp:
                 o = oiio.ImageOutput.create(tmp)
                 if o is None or not o.open(tmp, spec):
                     raise write_error(path, oiio.geterror() or "cannot create the image")

@@ -494,8 +494,10 @@ class _Behind:
 
 def bake_to_file(material: Material, settings: BakeSettings, path: str, context: Optional[BakeContext] = None,
                  *, source_sha256: Optional[str] = None, progress: Optional[Callable[[int, int], None]] = None,
-                 band_points: Optional[int] = None, bands: Optional[tuple] = None) -> BakeResult:
-    """Bake to ``path`` (image_files.KINDS), atomically.  ``progress(rows_done,
+                 band_points: Optional[int] = None, bands: Optional[tuple] = None,
+                 follow_links: bool = True) -> BakeResult:
+    """Bake to ``path`` (image_files.KINDS), atomically (``follow_links`` False
+    for a name made of a pattern: matc.system.atomic).  ``progress(rows_done,
     rows_total)`` is called, on the calling thread, after each band is
     evaluated (its write may still be under way).  With ``settings.shrink_constant``
     a bake whose pixels are all equal is written as 1 x 1.  ``bands``: (the
@@ -521,7 +523,7 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
     # atomic_path: E900 naming ``path`` for what cannot be written; the temporary
     # file goes on any exception and on SIGTERM, SIGINT and SIGHUP.
     try:
-        with atomic_path(path) as tmp:
+        with atomic_path(path, follow_links=follow_links) as tmp:
             w = ImageWriter(tmp, path, encoding, settings.channels, settings.width, settings.height, meta)
             behind = _Behind(w)
             try:

@@ -287,12 +287,14 @@ def choose_samples(material, settings, context, kind: Optional[str]):
 def bake_texture(source, out: Optional[str] = None, *, settings=None, material: Optional[str] = None,
                  context: Optional[ContextOptions] = None, normal: Optional[str] = None,
                  view: Optional[str] = None, input_format: Optional[str] = None,
-                 progress: Optional[Callable[[str, int, int], None]] = None) -> Baked:
+                 progress: Optional[Callable[[str, int, int], None]] = None, follow_links: bool = True) -> Baked:
     """Bake ``source``'s material (matc.runtime.bake.BakeSettings ``settings``) over the
     bake plane: to ``out`` (.exr, .png, .tif or .tx, atomically) or, when ``out`` is None,
     to ``Baked.pixels``.  ``normal`` and ``view`` are X,Y,Z specs of the
     plane's normal and the direction to the viewer.  ``progress(material,
-    rows_done, rows_total)`` is called after each band of a file bake."""
+    rows_done, rows_total)`` is called after each band of a file bake.
+    ``follow_links`` False: ``out`` is a name made of a pattern (matc build),
+    and a symlink there is replaced rather than written through."""
     got, job = prepare_bake(source, out, settings=settings, material=material, context=context, normal=normal,
                             view=view, input_format=input_format)
     if job is None:
@@ -304,7 +306,7 @@ def bake_texture(source, out: Optional[str] = None, *, settings=None, material: 
         else:
             rows = (lambda done, total: progress(got.material, done, total)) if progress else None
             got.result = bake_to_file(job.material, job.settings, out, job.context,
-                                      source_sha256=job.source_sha256, progress=rows)
+                                      source_sha256=job.source_sha256, progress=rows, follow_links=follow_links)
     except MatcError as e:
         got.diagnostics.extend(e.diagnostics)
     return got
