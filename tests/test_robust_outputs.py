@@ -119,6 +119,15 @@ def test_two_outputs_that_are_one_file_are_refused(tmp_path, red):
     assert out.read_text(encoding="utf-8") == "old"
 
 
+def test_two_outputs_that_a_dangling_link_makes_one_are_refused_naming_both(tmp_path, red):
+    (tmp_path / "iface.json").symlink_to("new.glsl")          # neither exists yet
+    r = matc("compile", "-t", "glsl", red, "-o", "new.glsl", "--interface-out", "iface.json", cwd=tmp_path)
+    assert r.returncode == 2
+    assert "iface.json: it is the same file as new.glsl once symbolic links are followed" in \
+        one_e900(r, "iface.json")
+    assert sorted(os.listdir(tmp_path)) == ["iface.json", "red.mat"]
+
+
 @pytest.mark.parametrize("command", ["bake", "preview"])
 def test_bake_and_preview_never_write_over_a_bitmap_scene_or_environment(tmp_path, red, command):
     image = tmp_path / "image.png"
