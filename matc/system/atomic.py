@@ -10,9 +10,9 @@ What a target path is decides how it is written (see matc(1), "Outputs"):
   owner and group where that is permitted.  A symlink to a regular file
   stays a symlink: the file it names is replaced, where the name is the
   user's own (``-o FILE``).  A name matc made (a pattern's {material} and
-  {map}, an import's bitmaps) is written with ``follow_links=False``: a
-  symlink found there was not asked for, so the file replaces the link and
-  what the link names is left alone.
+  {map}, an import's bitmaps, a build's outputs and record) is written with
+  ``follow_links=False``: a symlink found there was not asked for, so the
+  file replaces the link and what the link names is left alone.
 * a character device or a FIFO (``/dev/null``, ``/dev/stdout``, a named
   pipe): written through, opened without creating or renaming anything.
   When it is this process's own standard output or error, that stream is
