@@ -542,6 +542,15 @@ def _scratch_tree(root: Path, cache_format_link: bool) -> None:
         os.symlink(target, root / link)
 
 
+@pytest.mark.skipif(not VML.is_file(), reason="shared/vml samples not present")
+def test_an_import_whose_output_is_one_of_its_bitmaps_writes_nothing(tmp_path):
+    (tmp_path / "tq.mat").symlink_to("tq.n4.exr")            # -o is followed: it would land on the bitmap
+    r = matc("import", VML, "-o", "tq.mat", cwd=tmp_path)
+    assert r.returncode == 2
+    assert "tq.n4.exr: it is the same file as tq.mat once symbolic links are followed" in one_e900(r, "tq.mat")
+    assert os.listdir(tmp_path) == ["tq.mat"] and os.readlink(tmp_path / "tq.mat") == "tq.n4.exr"
+
+
 @POSIX
 @pytest.mark.parametrize("command", list(ONLY_OUTPUTS))
 def test_a_command_changes_its_outputs_and_nothing_else_not_even_through_a_planted_link(tmp_path, command):

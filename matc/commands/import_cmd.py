@@ -37,7 +37,8 @@ def command(file, out, bitmap_dir, no_bitmaps, input_format, color):
     to_file = out not in (None, "-")
     res = api.import_(file, input_format=input_kind(input_format),
                       bitmap_dir=bitmap_dir or (str(Path(out).parent) if to_file else None),
-                      bitmap_stem=Path(out).stem if to_file else None, no_bitmaps=no_bitmaps)
+                      bitmap_stem=Path(out).stem if to_file else None, no_bitmaps=no_bitmaps,
+                      outputs=[out] if to_file else [])
     show(res.diagnostics, color)
     if res.text is None:
         raise SystemExit(res.exit_status())

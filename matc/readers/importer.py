@@ -12,9 +12,9 @@ from pathlib import Path
 from typing import Optional
 
 from matc.ir import fragments as ir
-from matc.diagnostics import INPUT, Outcome, Severity, diag, has_errors
+from matc.diagnostics import INPUT, MatcError, Outcome, Severity, diag, has_errors
 from matc.display import display, display_path
-from matc.system.inputs import ReadError, read_input, read_source, sniff, source_name
+from matc.system.inputs import ReadError, read_input, read_source, sniff, source_name, source_path
 
 
 @dataclass
@@ -57,11 +57,13 @@ def _load(source, kind: Optional[str], name: str):
 
 
 def import_source(source, *, input_format: Optional[str] = None, bitmap_dir: Optional[str] = None,
-                  bitmap_stem: Optional[str] = None, no_bitmaps: bool = False) -> Imported:
+                  bitmap_stem: Optional[str] = None, no_bitmaps: bool = False, outputs=()) -> Imported:
     """``source`` (a path, "-" or a matc.system.inputs.Source) as matc source.  The
     bitmaps its textures read are written into ``bitmap_dir`` (when given and
     not ``no_bitmaps``) as ``STEM.nID.exr``, STEM ``bitmap_stem`` or the
-    input's; the header comments say where, or why not."""
+    input's; the header comments say where, or why not.  ``outputs``: the
+    run's other files (the source's -o), checked with the bitmaps' before
+    any is written (matc.system.atomic.guard_outputs: E900, no text)."""
     from matc.backends.decompile import decompile
     from matc.ir.graph import same_graph
     name = source_name(source)
@@ -81,6 +83,13 @@ def import_source(source, *, input_format: Optional[str] = None, bitmap_dir: Opt
                    if isinstance(f, ir.Texture) and f.bitmap in bitmaps})
     images: dict = {}
     if used and not no_bitmaps and bitmap_dir is not None:
+        from matc.system.atomic import guard_outputs
+        stem = bitmap_stem or Path(name).stem
+        try:
+            guard_outputs([*outputs, *(_bitmap_path(bitmap_dir, stem, n) for n in used)],
+                          [source_path(source)])
+        except MatcError as e:
+            return Imported(diagnostics=[*diags, *e.diagnostics])
         images = _write_bitmaps([bitmaps[n] for n in used], bitmap_dir, bitmap_stem or Path(name).stem, diags)
     for k, m in enumerate(materials):
         mine = sorted({f.bitmap for f in m.fragments.values() if isinstance(f, ir.Texture) and f.bitmap in bitmaps})
@@ -119,12 +128,15 @@ def _verify(text, materials, approximated, diags, same_graph):
                                       "graph; please report this"))
 
 
+def _bitmap_path(folder: str, stem: str, node_id: int) -> str:
+    return str(Path(folder) / f"{stem}.n{node_id}.exr")
+
+
 def _write_bitmaps(bitmaps, folder: str, stem: str, diags: list) -> dict:
     """Each bitmap as ``STEM.nID.exr`` (float, linear; channels R, G, B for
     color_r/g/b, other layers by their own names).  node id -> path."""
     import OpenImageIO as oiio
     from matc.system.atomic import atomic_path, write_error
-    from matc.diagnostics import MatcError
     out = {}
     try:
         Path(folder).mkdir(parents=True, exist_ok=True)
@@ -135,7 +147,7 @@ def _write_bitmaps(bitmaps, folder: str, stem: str, diags: list) -> dict:
         if not bm.layers or bm.width == 0 or bm.height == 0:
             continue
         px, channels = bm.image(0)
-        path = str(Path(folder) / f"{stem}.n{bm.node_id}.exr")
+        path = _bitmap_path(folder, stem, bm.node_id)
         spec = oiio.ImageSpec(bm.width, bm.height, len(channels), "float")
         spec.channelnames = channels
         spec.attribute("compression", "zip")
