@@ -574,3 +574,6 @@ def test_a_command_changes_its_outputs_and_nothing_else_not_even_through_a_plant
         assert os.readlink(tmp_path / link) == target, link        # the cache's too: not its own files
     assert sorted(os.listdir(tmp_path / "elsewhere")) == ["cache", "victim.png"]
     assert os.listdir(tmp_path / "elsewhere" / "cache") == []
+    if "new cache" in command:          # the cache was used, in its own directory
+        from matc.project.cache import _FORMAT
+        assert os.listdir(tmp_path / "cache" / _FORMAT)
