@@ -110,6 +110,85 @@ def test_gl_compute_bands_match_one_dispatch_over_the_whole_plane():
     assert np.array_equal(bits(whole), bits(banded))
 
 
+# --------------------------------------------------------------------------- the driver's limits
+
+
+def test_gl_bakes_past_the_texture_size_limit_as_numpy_does():
+    """A bake wider (or taller) than GL_MAX_TEXTURE_SIZE: the driver makes no
+    such image and says so only through glGetError; the engine bakes it in
+    tiles, bit for bit numpy's (it was garbage and NaN, exit 0)."""
+    gl_or_skip()
+    from matc.runtime.gl_engine import gl_limits
+    m = material()
+    big = gl_limits().texture + 16
+    for w, h in ((big, 4), (4, big)):
+        s = BakeSettings(width=w, height=h)
+        want = bake_array(m, s)
+        got = bake_array(m, BakeSettings(**{**s.to_json(), "engine": "gl"}))
+        assert np.array_equal(bits(got), bits(want)), (w, h)
+
+
+@pytest.mark.parametrize("samples", [1, 4])
+def test_gl_splits_its_work_to_any_limits(monkeypatch, samples):
+    """Images, work group counts and storage buffers far smaller than GL's
+    minimums: tiles across and down, chunks of points; the same bits."""
+    gl_or_skip()
+    from matc.runtime import gl_engine
+    monkeypatch.setattr(gl_engine, "gl_limits", lambda: gl_engine.GlLimits(16, (1, 3, 1), 2048))
+    assert len(gl_engine.image_tiles(53, 37)) == 7 * 3       # 8 (one group) x 16 (the texture) at most
+    assert gl_engine._points_chunk(3) == 64 and gl_engine._points_chunk(20) == 2048 // 80
+    m = material()
+    s = BakeSettings(width=53, height=37, samples=samples)
+    got = bake_array(m, BakeSettings(**{**s.to_json(), "engine": "gl"}))
+    assert np.array_equal(bits(got), bits(bake_array(m, s)))
+
+
+def test_a_gl_error_is_an_error_not_garbage(monkeypatch):
+    """A driver that refuses what its limits promised (here: limits believed
+    too large) raises E901 naming the GL error; nothing is baked from it."""
+    gl_or_skip()
+    from matc.runtime import gl_engine
+    real = gl_engine.gl_limits()
+    monkeypatch.setattr(gl_engine, "gl_limits", lambda: gl_engine.GlLimits(real.texture * 4, real.groups,
+                                                                         real.storage))
+    with pytest.raises(MatcError) as e:
+        bake_array(material(), BakeSettings(width=real.texture + 16, height=2, engine="gl"))
+    d = e.value.diagnostics[0]
+    assert d.code == "E901" and "GL_INVALID_VALUE" in d.message and "--engine numpy" in d.message
+
+
+BITMAP = """
+material pictured {
+    output color(front: texture(3, geometry("map_u", "map_v", ""), filtered: false))
+}
+"""
+
+
+def test_a_bitmap_past_the_texture_size_limit_bakes_with_numpy_and_says_so(tmp_path, monkeypatch):
+    gl_or_skip()
+    from matc.runtime import gl_engine
+    from matc.runtime.context import BakeContext
+    monkeypatch.setattr(gl_engine, "gl_limits", lambda: gl_engine.GlLimits(16, (65535,) * 3, 1 << 27))
+    picture = tmp_path / "wide.exr"
+    spec = oiio.ImageSpec(20, 3, 3, "float")
+    out = oiio.ImageOutput.create(str(picture))
+    assert out.open(str(picture), spec) and out.write_image(np.linspace(0, 1, 180, dtype=np.float32).reshape(3, 20, 3))
+    out.close()
+    src = tmp_path / "pictured.mat"
+    src.write_text(BITMAP)
+    (m,) = compile_paths([str(src)]).program.materials
+    ctx = BakeContext(bitmaps={3: str(picture)})
+    with pytest.raises(MatcError) as e:         # asked for by name: why not
+        bake_array(m, BakeSettings(width=8, height=8, engine="gl"), ctx)
+    assert "the bitmap of node 3 is 20x3, larger than the OpenGL driver's texture size limit of 16x16" \
+        in e.value.diagnostics[0].message
+    r = bake_to_file(m, BakeSettings(width=300, height=300, engine="auto", format="float"),
+                     str(tmp_path / "p.exr"), ctx)
+    assert r.engine == "numpy" and "texture size limit" in r.note and r.note.endswith("baked with numpy instead")
+    _, px = read(tmp_path / "p.exr")
+    assert np.array_equal(bits(px), bits(bake_array(m, BakeSettings(width=300, height=300), ctx)))
+
+
 def test_stdlib_bakes_with_auto_as_with_numpy():
     gl_or_skip()
     for path in STDLIB:

@@ -166,6 +166,8 @@ def command(file, out, materials, label, maps, normal_strength, normal_conventio
     if res.sampling is not None and not quiet and res.result is not None:
         click.echo(f"matc bake: {res.sampling.describe()}", err=True)
     baked = res.result
+    if baked is not None and baked.note and not quiet:
+        click.echo(f"matc bake: {baked.note}", err=True)
     if baked is not None and report == "json":
         one = {"material": res.material, "maps": [{"map": settings.output, "path": baked.path,
                                                    "role": "data" if settings.output == "displacement" else "color",

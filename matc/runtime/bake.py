@@ -111,6 +111,7 @@ class BakeResult:
     constant: Optional[tuple]       # the value when every pixel is the same
     seconds: float
     engine: str = ""                # the engine that baked it (auto resolved)
+    note: str = ""                  # auto: why the engine it chose first could not bake it
 
 
 # --------------------------------------------------------------------------- engines
@@ -279,6 +280,7 @@ class StartedEngine:
     band_points: int
     passed_over: list               # auto: "name: why" for each engine it did not take
     process_safe: bool = False      # band pickles and runs in a band worker (matc.runtime.workers)
+    note: str = ""                  # auto: why an engine failed to set up and numpy bakes instead
 
     def close(self):
         close = getattr(self.band, "close", None)
@@ -292,6 +294,7 @@ def start_engine(material: Material, settings: BakeSettings, context: BakeContex
     gives way to numpy, which bakes everything; an engine asked for by name
     reports its error."""
     name, passed = resolve_engine(settings, material)
+    failed = ""
     while True:
         fn = get_engine(name)
         start = getattr(fn, "start", None)
@@ -304,11 +307,13 @@ def start_engine(material: Material, settings: BakeSettings, context: BakeContex
                 raise
             why = e.diagnostics[0].message if isinstance(e, MatcError) and e.diagnostics else str(e)
             passed.append(f"{name}: {why}")
+            # passed over for the settings (no driver, float64) goes unsaid; failing to set up is news
+            failed = f"{name}: {getattr(e, 'reason', why)}; baked with {engines.REFERENCE} instead"
             name = engines.REFERENCE
     detail = getattr(band, "description", "")
     return StartedEngine(name, f"{name} ({detail})" if detail else name, band,
                          bool(getattr(fn, "thread_safe", False)), getattr(fn, "band_points", BAND_POINTS), passed,
-                         bool(getattr(fn, "process_safe", False)) and start is None)
+                         bool(getattr(fn, "process_safe", False)) and start is None, failed)
 
 
 def bake_bands(material: Material, settings: BakeSettings, context: Optional[BakeContext] = None, *,
@@ -505,9 +510,10 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
     check_settings(settings)
     encoding = encoding_of(settings, file_kind(path))
     t0 = time.perf_counter()
+    note = ""
     if bands is None:
         eng = start_engine(material, settings, context)
-        name, description = eng.name, eng.description
+        name, description, note = eng.name, eng.description, eng.note
         computed = bake_bands(material, settings, context, band_points=band_points, started=eng)
     else:
         eng = None
@@ -547,4 +553,4 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
     finally:
         if eng is not None:
             eng.close()     # bake_bands closes it too; closing twice is harmless
-    return BakeResult(path, width, height, settings.channels, value, time.perf_counter() - t0, name)
+    return BakeResult(path, width, height, settings.channels, value, time.perf_counter() - t0, name, note)

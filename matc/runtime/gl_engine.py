@@ -100,6 +100,71 @@ class ShaderError(MatcError):
     pass
 
 
+class GlFailure(MatcError):
+    """The driver reported an error, or the bake needs more than its limits
+    allow: E901, and under ``--engine auto`` numpy bakes instead (``reason``:
+    what went wrong, without the advice, for auto's note)."""
+
+    def __init__(self, reason: str):
+        super().__init__([diag("E901", f"--engine gl: {reason}; use --engine numpy")])
+        self.reason = reason
+
+    def __reduce__(self):
+        return GlFailure, (self.reason,)
+
+
+
+def check_gl(ctx, doing: str) -> None:
+    """Raise GlFailure if the driver recorded an error (glGetError) since the
+    last check.  GL reports a call it refuses only there, and goes on: a
+    texture it would not make reads back as garbage, so every call that can
+    fail is followed by this."""
+    errors = []
+    for _ in range(8):                  # one flag per kind of error; a few at most
+        error = ctx.error
+        if error == "GL_NO_ERROR":
+            break
+        errors.append(error)
+    if errors:
+        raise GlFailure(f"the OpenGL driver failed {doing} ({', '.join(errors)})")
+
+
+@dataclass(frozen=True)
+class GlLimits:
+    """What the driver can do at once (the bake splits its work to fit)."""
+    texture: int            # GL_MAX_TEXTURE_SIZE: an image's width and height, in texels
+    groups: tuple           # GL_MAX_COMPUTE_WORK_GROUP_COUNT: work groups per dispatch, per axis
+    storage: int            # GL_MAX_SHADER_STORAGE_BLOCK_SIZE: bytes one storage buffer binding may hold
+
+
+_LIMITS: dict = {}      # context id -> GlLimits
+
+
+def gl_limits() -> GlLimits:
+    """The shared context's limits (read once).  GL promises at least 16384,
+    65535 and 2**27 (GL 4.3); a driver that reports less is believed."""
+    ctx = gl_context()
+    got = _LIMITS.get(id(ctx))
+    if got is None:
+        info = ctx.info
+        groups = tuple(int(g) for g in info.get("GL_MAX_COMPUTE_WORK_GROUP_COUNT", (65535,) * 3))
+        got = _LIMITS[id(ctx)] = GlLimits(int(info.get("GL_MAX_TEXTURE_SIZE", 16384)), groups,
+                                          int(info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE", 1 << 27)))
+    return got
+
+
+def image_tiles(width: int, height: int, local=None) -> list:
+    """(x0, y0, x1, y1) tiles of a width x height image, row by row, each an
+    image the driver can make and fill in one dispatch (gl_limits)."""
+    from matc.backends.glsl import LOCAL_SIZE
+    lx, ly = local or LOCAL_SIZE
+    lim = gl_limits()
+    tw = max(1, min(lim.texture, lim.groups[0] * lx))
+    th = max(1, min(lim.texture, lim.groups[1] * ly))
+    return [(x0, y0, min(width, x0 + tw), min(height, y0 + th))
+            for y0 in range(0, height, th) for x0 in range(0, width, tw)]
+
+
 def _compile(source: str, timings: Optional[Timings]):
     ctx = gl_context()
     t0 = time.perf_counter()
@@ -146,11 +211,19 @@ def _rgba(img, names):
     return out
 
 
-def _texture(ctx, pixels):
+def _texture(ctx, pixels, what: str):
+    """A sampled rgba32f texture of ``pixels``: one image, so it must fit the
+    driver's texture size (GlFailure says so; auto bakes with numpy)."""
     import numpy as np
 
     h, w = pixels.shape[:2]
-    return ctx.texture((w, h), 4, np.ascontiguousarray(pixels, dtype=np.float32).tobytes(), dtype="f4")
+    limit = gl_limits().texture
+    if w > limit or h > limit:
+        raise GlFailure(f"{what} is {w}x{h}, larger than the OpenGL driver's texture size limit of "
+                       f"{limit}x{limit}")
+    tex = ctx.texture((w, h), 4, np.ascontiguousarray(pixels, dtype=np.float32).tobytes(), dtype="f4")
+    check_gl(ctx, f"to make a texture of {what}")
+    return tex
 
 
 def _bind_scene(shader, interface, material, context, dtype):
@@ -180,10 +253,12 @@ def _bind_scene(shader, interface, material, context, dtype):
             img = load_image(env.file or "")
             px = _rgba(img, ("R", "G", "B", "A")) if img.pixels.shape[2] >= 3 else \
                 _rgba(img, ("color_r", "color_g", "color_b", "alpha"))
+            what = "the environment image"
         else:
             node = int(name.rsplit("_", 1)[1])
             px = _rgba(_image(context, node), ("color_r", "color_g", "color_b", "color_a"))
-        tex = _texture(ctx, px)
+            what = f"the bitmap of node {node}"
+        tex = _texture(ctx, px, what)
         tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
         tex.use(location=unit)
         shader[name] = unit
@@ -266,6 +341,17 @@ class _PointsShader:
         self.textures = []
 
 
+_POINTS_LOCAL = 64         # the points form's local size (matc.backends.glsl)
+
+
+def _points_chunk(stride: int) -> int:
+    """Points per dispatch: 2**20, fewer where a storage buffer of their
+    records (``stride`` floats each) or of their colours would pass the
+    driver's block size, or their work groups its group count."""
+    lim = gl_limits()
+    return max(1, min(1 << 20, lim.storage // (4 * max(3, stride)), lim.groups[0] * _POINTS_LOCAL))
+
+
 def _run(ctx, shader, records, stride, timings):
     import numpy as np
 
@@ -274,10 +360,11 @@ def _run(ctx, shader, records, stride, timings):
     if n == 0:
         return out
     t0 = time.perf_counter()
-    chunk = 1 << 20
+    chunk = _points_chunk(stride)
     bin_ = ctx.buffer(reserve=max(4, min(n, chunk) * stride * 4))
     bout = ctx.buffer(reserve=min(n, chunk) * 12)
     try:
+        check_gl(ctx, "to make the points' storage buffers")
         bin_.bind_to_storage_buffer(0)
         bout.bind_to_storage_buffer(1)
         for s in range(0, n, chunk):
@@ -286,8 +373,10 @@ def _run(ctx, shader, records, stride, timings):
                 bin_.write(np.ascontiguousarray(records[s:e]).tobytes())
             if "matc_count" in shader:
                 shader["matc_count"] = e - s
-            shader.run((e - s + 63) // 64)
-            out[s:e] = np.frombuffer(bout.read(size=(e - s) * 12), dtype=np.float32).reshape(-1, 3)
+            shader.run((e - s + _POINTS_LOCAL - 1) // _POINTS_LOCAL)
+            got = np.frombuffer(bout.read(size=(e - s) * 12), dtype=np.float32).reshape(-1, 3)
+            check_gl(ctx, f"to evaluate {e - s} points")
+            out[s:e] = got
     finally:
         bin_.release()
         bout.release()
@@ -309,15 +398,20 @@ def bake_image_gl(material, output: str = "color", side: str = "front", *, width
     context = context or BakeContext()
     res = emit_glsl(Program((material,)), form="compute", material=material.name, output=output,
                     side=side, context=context)
+    if image_tiles(width, height) != [(0, 0, width, height)]:
+        raise GlFailure(f"the compute form as shipped fills one image, and {width}x{height} passes the OpenGL "
+                       "driver's limits (the bake engine splits it; this oracle does not)")
     ctx, shader = _shader(res.source, timings)
     textures = _bind_scene(shader, res.interface, material, context, np.float32)
     img = ctx.texture((width, height), 4, dtype="f4")
     try:
+        check_gl(ctx, f"to make a {width}x{height} image")
         t0 = time.perf_counter()
         img.bind_to_image(0, read=False, write=True)
         lx, ly = LOCAL_SIZE
         shader.run((width + lx - 1) // lx, (height + ly - 1) // ly)
         data = np.frombuffer(img.read(), dtype=np.float32).reshape(height, width, 4)[..., :3].copy()
+        check_gl(ctx, f"to bake a {width}x{height} image")
         if timings is not None:
             timings.run_s += time.perf_counter() - t0
         return data
@@ -360,8 +454,10 @@ class _ComputeBands:
     """One bake through the ``compute`` form, compiled once and dispatched band
     by band (samples == 1).  The shipped form fills an image the size of the
     bake; here its main is renamed and a new one offsets each invocation by the
-    band's first row, so bands of any height give the same pixels as one
-    dispatch over the whole plane, and memory stays bounded."""
+    tile's first pixel, so tiles of any size give the same pixels as one
+    dispatch over the whole plane, and memory stays bounded.  A band wider or
+    taller than the driver can make an image, or dispatch work groups, is
+    baked in tiles (image_tiles)."""
 
     def __init__(self, material, settings, context):
         import numpy as np
@@ -375,25 +471,35 @@ class _ComputeBands:
         self.textures = _bind_scene(self.shader, res.interface, material, context, np.float32)
         self.width, self.height = settings.width, settings.height
         self.local = LOCAL_SIZE
-        self.images: dict = {}          # band height -> rgba32f texture
+        self.images: dict = {}          # tile (width, height) -> rgba32f texture
         self.description = f"compute form, {gl_context().info.get('GL_RENDERER', '?')}"
 
     def __call__(self, rows):
         import numpy as np
 
         y0, y1 = rows
-        n = y1 - y0
-        img = self.images.get(n)
+        out = np.empty((y1 - y0, self.width, 3), dtype=np.float32)
+        for x0, t0, x1, t1 in image_tiles(self.width, y1 - y0, self.local):
+            out[t0:t1, x0:x1] = self._tile(x0, y0 + t0, x1 - x0, t1 - t0)
+        return out
+
+    def _tile(self, x0: int, y0: int, w: int, h: int):
+        import numpy as np
+
+        ctx = gl_context()
+        img = self.images.get((w, h))
         if img is None:
-            img = self.images[n] = gl_context().texture((self.width, n), 4, dtype="f4")
+            img = self.images[(w, h)] = ctx.texture((w, h), 4, dtype="f4")
+            check_gl(ctx, f"to make a {w}x{h} image")
         img.bind_to_image(0, read=False, write=True)
-        for name, value in ((_ORIGIN, (0, y0)), (_WHOLE, (self.width, self.height))):
+        for name, value in ((_ORIGIN, (x0, y0)), (_WHOLE, (self.width, self.height))):
             if name in self.shader:         # a material that ignores the surface needs neither
                 self.shader[name].value = value
         lx, ly = self.local
-        self.shader.run((self.width + lx - 1) // lx, (n + ly - 1) // ly)
-        rgba = np.empty((n, self.width, 4), dtype=np.float32)
+        self.shader.run((w + lx - 1) // lx, (h + ly - 1) // ly)
+        rgba = np.empty((h, w, 4), dtype=np.float32)
         img.read_into(rgba)
+        check_gl(ctx, f"to bake a {w}x{h} tile at ({x0}, {y0})")
         return rgba[..., :3]
 
     def close(self):
@@ -407,8 +513,8 @@ _BAKE_SURFACE = "MatcSurface matc_bake_surface(ivec2 p, ivec2 size)"
 
 
 def _banded(source: str, image: str, function: str) -> str:
-    """The compute form with a main that bakes rows [origin.y, origin.y + the
-    image's height) of a ``whole``-sized plane into the (band-sized) image."""
+    """The compute form with a main that bakes the pixels [origin, origin +
+    the image's size) of a ``whole``-sized plane into the (tile-sized) image."""
     if _BAKE_SURFACE not in source or not source.startswith("#version"):
         raise ShaderError([diag("E901", "the compute form has changed shape; gl_engine._banded needs "
                                         "updating (use --engine numpy meanwhile)")])
@@ -417,7 +523,7 @@ def _banded(source: str, image: str, function: str) -> str:
 #define main matc_whole_image_main
 {rest}
 #undef main
-uniform ivec2 {_ORIGIN};      // the band's first pixel in the whole plane
+uniform ivec2 {_ORIGIN};      // the tile's first pixel in the whole plane
 uniform ivec2 {_WHOLE};       // the whole plane's size
 void main()
 {{
@@ -462,6 +568,9 @@ def _start(material, settings, context):
     if why is not None:
         raise MatcError([diag("E901", f"--engine gl: {why}; use --engine numpy"
                               + (" (or --precision float32)" if settings.precision != "float32" else ""))])
+    ctx = gl_context()
+    while ctx.error != "GL_NO_ERROR":   # what an earlier, failed bake left is not this one's
+        pass
     cls = _ComputeBands if settings.samples == 1 else _PointBands
     return cls(material, settings, context)
 
