@@ -149,3 +149,32 @@ def test_packages_are_deterministic(tmp_path):
         assert r.returncode == 0, r.stderr
         got.append([(tmp_path / run / name).read_bytes() for name in ("m.gltf", "m.mtlx")])
     assert got[0] == got[1]
+
+
+def _wraps(tmp_path, source: str) -> tuple:
+    """(glTF's wrapS and wrapT, MaterialX's address modes, stderr) of a --tileable bake's packages."""
+    import re
+    r = _bake(tmp_path, "--tileable", "-o", "{material}_{map}.png", "--gltf", "p.gltf", "--mtlx", "p.mtlx",
+              source=source)
+    assert r.returncode == 0, r.stderr
+    sampler = json.loads((tmp_path / "p.gltf").read_text())["samplers"][0]
+    modes = set(re.findall(r'name="[uv]addressmode" type="string" value="(\w+)"', (tmp_path / "p.mtlx").read_text()))
+    return (sampler["wrapS"], sampler["wrapT"]), modes, r.stderr
+
+
+@pytest.mark.parametrize("name", ["brick", "tiles", "marble"])
+def test_the_stdlib_tile_patterns_package_with_repeating_samplers(tmp_path, name):
+    """brick, tiles and marble tile (their floor and mod patterns, their
+    veins): the packages repeat, and no W720 says otherwise."""
+    gltf, mtlx, stderr = _wraps(tmp_path, str(STDLIB / f"{name}.mat"))
+    assert gltf == (10497, 10497) and mtlx == {"periodic"}, stderr
+    assert "W720" not in stderr
+
+
+def test_a_material_that_does_not_tile_keeps_clamping_samplers(tmp_path):
+    src = tmp_path / "ramp.mat"
+    src.write_text('material ramped {\n    r = ramp(geometry("map_u", "map_v", ""), channel: red) {\n'
+                   '        0: rgb(0, 0, 0)\n        1: rgb(1, 1, 1)\n    }\n    output color(front: r)\n}\n')
+    gltf, mtlx, stderr = _wraps(tmp_path, str(src))
+    assert gltf == (33071, 33071) and mtlx == {"clamp"}
+    assert "[W720]" in stderr
