@@ -120,6 +120,7 @@ CODES: dict[str, Code] = {c.code: c for c in (
     Code("W710", "albedo-not-separable", _W, "An albedo map (bake --map albedo) of a colour that reaches the lighting through a fragment other than sums and products with it (a ramp over light()): the map is the colour with light 1 and reflection 0, which is not the unlit colour."),
     Code("W720", "cannot-tile", _W, "A fragment whose value over the bake plane does not repeat across the wrap (matc bake --tileable): a non-linear function of u or v, a point light, a bitmap mapped a fractional number of times; the bake goes on without tiling there."),
     Code("W721", "tile-adjusted", _W, "A noise that matc bake --tileable made periodic by scaling its input to a whole number of lattice cells, or with a shorter period than the texture spans."),
+    Code("N722", "tile-measured", _N, "What the seams measured of a --tileable texture set decided for its glTF and MaterialX packages, where the tiling analysis could not show that the maps tile (W720): repeat when no pixel and no line across the wraps steps more than inside, else clamp."),
     # the command line
     Code("E900", "io-error", _E, "An output file cannot be written.", TROUBLE),
     Code("E901", "usage", _E, "The command line asks for something matc cannot do.", TROUBLE),

@@ -177,4 +177,16 @@ def test_a_material_that_does_not_tile_keeps_clamping_samplers(tmp_path):
                    '        0: rgb(0, 0, 0)\n        1: rgb(1, 1, 1)\n    }\n    output color(front: r)\n}\n')
     gltf, mtlx, stderr = _wraps(tmp_path, str(src))
     assert gltf == (33071, 33071) and mtlx == {"clamp"}
-    assert "[W720]" in stderr
+    assert "[W720]" in stderr and "the packages clamp them to the edge [N722]" in stderr    # measured, and said
+
+
+def test_where_the_analysis_is_unsure_the_measured_seam_decides_and_a_note_says_so(tmp_path):
+    """max(u - 2, 0) is 0 on the plane, but a clamp of u is past the analysis
+    (W720): the seam of the tiled noise is measured, no larger than its steps
+    inside, so the packages repeat."""
+    src = tmp_path / "unsure.mat"
+    src.write_text('material unsure {\n    uv = geometry("map_u", "map_v", "")\n'
+                   '    output color(front: noise(perlin, uv * 4) + max(uv - 2, 0))\n}\n')
+    gltf, mtlx, stderr = _wraps(tmp_path, str(src))
+    assert "[W720]" in stderr and "the packages repeat them [N722]" in stderr and "mean per line" in stderr
+    assert gltf == (10497, 10497) and mtlx == {"periodic"}

@@ -243,6 +243,31 @@ def test_seam_measure_of_a_ramp_over_u():
     img = np.tile(np.linspace(0.0, 1.0, 16)[None, :, None], (4, 1, 3))
     s = seam(img)
     assert s.wrap == 1.0 and s.inside == pytest.approx(1 / 15) and not s.tiles
+    assert not s.meets and s.lines[0] == pytest.approx((1.0, 1 / 15))
+
+
+def test_a_seam_along_a_whole_edge_shows_per_line_between_hard_edges():
+    """Scattered hard dots, over a gentle ramp in u that does not come back
+    (0 to 0.3) or a triangle that does: no pixel steps across the wrap more
+    than at a dot, so the pixel measure says both tile; per line the ramp's
+    wrap steps 0.3 all the way down, more than any line inside: it does not
+    meet, the triangle does."""
+    r, c = np.mgrid[0:32, 0:32]
+    dots = ((r % 8 == 0) & (c % 8 == 4)).astype(float)      # repeats every 32 pixels too
+    ramp = dots + 0.3 * c / 31
+    triangle = dots + 0.3 * (1 - np.abs(c - 16) / 16)
+    s, t = seam(ramp), seam(triangle)
+    assert s.tiles and not s.meets and s.line_ratio > 1.0
+    assert t.tiles and t.meets
+
+
+def test_the_seam_of_bands_is_the_seam_of_the_whole():
+    from matc.runtime.seam import SeamMeter
+    img = np.random.default_rng(3).uniform(size=(23, 17, 3))
+    meter = SeamMeter()
+    for y in range(0, 23, 5):
+        meter.add(img[y:y + 5])
+    assert meter.seam() == seam(img)
 
 
 # --------------------------------------------------------------------------- the command

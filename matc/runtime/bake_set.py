@@ -32,6 +32,7 @@ from matc.runtime.bake import (BAND_POINTS, BakeSettings, StartedEngine, _Behind
 from matc.runtime.image_files import Encoding, ImageWriter, choose_encoding, file_kind, metadata
 from matc.runtime.evaluate import plane_points, sample_offsets, surface_points
 from matc.runtime.maps import MapOptions, SetPlan
+from matc.runtime.seam import SeamMeter
 from matc.runtime.texture_set import TextureSet, WrittenMap
 from matc.system.atomic import atomic_path
 
@@ -216,6 +217,8 @@ def bake_set(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: 
         sinks[m.name] = _Sink(m.role, m.channels, m.kind == "height", meta)
         if paths is None or m.name in _heights(plan):      # a height's range is known at the end
             sinks[m.name].whole = np.empty((H, W, len(m.channels)), dtype=settings.dtype)
+    # where the analysis could not show the set tiles, its packages go by the seam measured here
+    meters = {m.name: SeamMeter() for m in plan.maps} if plan.tiles is False else {}
     if paths is not None:
         import OpenImageIO  # noqa: F401  (imported before a signal can interrupt its import; see bake_to_file)
     with contextlib.ExitStack() as stack:
@@ -231,6 +234,8 @@ def bake_set(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: 
                         sink.whole[y0:y1] = band[name]
                     else:
                         sink.writer.write(y0, y1, band[name])
+                for name, meter in meters.items():
+                    meter.add(band[name])
                 if progress is not None:
                     progress(y1, H)
             for b in behind:
@@ -259,7 +264,8 @@ def bake_set(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: 
                 w.close()
         written = tuple(WrittenMap(material_name, m.name, paths[m.name], m.role, W, H, m.channels,
                                    {k: v for k, v in sinks[m.name].meta.items() if k.startswith("matc:")
-                                    and k not in ("matc:settings", "matc:source_sha256", "matc:version")})
+                                    and k not in ("matc:settings", "matc:source_sha256", "matc:version")},
+                                   meters[m.name].seam() if m.name in meters else None)
                         for m in plan.maps)
         # leaving the stack renames every temporary file over its target
     return TextureSet(material_name, written), None, time.perf_counter() - t0

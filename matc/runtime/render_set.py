@@ -167,7 +167,7 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
     "{material}.mtlx"), written of each material's set after it
     (matc.backends.packages); the maps they are made of are baked too, and
     everything they would refuse is refused before the first pixel."""
-    from matc.backends.packages import check_packages, usage, with_package_maps, write_packages
+    from matc.backends.packages import check_packages, seam_note, usage, with_package_maps, write_packages
     from matc.runtime.bake import BakeSettings, check_settings
     from matc.runtime.bake_set import ENGINE_NOTE, bake_set as bake_plan, check_paths, refuse_gl
     from matc.runtime.evaluate import check_context
@@ -245,6 +245,9 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
             if ts is not None:
                 written.append(ts)
                 write_packages(packaged[mat.name], ts)
+                note = seam_note(ts) if packaged[mat.name] else None
+                if note is not None:
+                    got.diagnostics.append(diag("N722", note))
             else:
                 got.pixels[mat.name] = pixels
         got.sets = tuple(written)

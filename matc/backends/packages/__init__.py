@@ -14,7 +14,7 @@ from __future__ import annotations
 import os
 import urllib.parse
 from pathlib import Path
-from typing import Mapping
+from typing import Mapping, Optional
 
 from matc.diagnostics import MatcError, diag
 from matc.display import display_path, unsafe
@@ -36,11 +36,33 @@ HEIGHT_RANGE = "matc:height_range"                # "normalized" (from [min, max
 HEIGHT_MIN, HEIGHT_MAX = "matc:height_min", "matc:height_max"
 
 
+def _said_tileable(m) -> bool:
+    """A map's metadata says it tiles (a file's attribute reads back as text,
+    so "1" and "true" count, "0" does not)."""
+    return str(m.metadata.get(TILEABLE, "")).lower() in ("1", "true")
+
+
 def tileable(texture_set) -> bool:
-    """Whether every map of the set tiles (its metadata says so: a file's
-    attribute reads back as text, so "1" and "true" count, "0" does not)."""
-    return bool(texture_set.maps) and all(str(m.metadata.get(TILEABLE, "")).lower() in ("1", "true")
+    """Whether every map of the set tiles: its metadata says so (the tiling
+    analysis showed it), or, where the analysis could not, the seam the bake
+    measured meets (matc.runtime.seam: no pixel and no line across the wraps
+    steps more than inside).  The one place both packages' samplers come from."""
+    return bool(texture_set.maps) and all(_said_tileable(m) or (m.seam is not None and m.seam.meets)
                                           for m in texture_set.maps)
+
+
+def seam_note(texture_set) -> Optional[str]:
+    """What the measured seams decided for the set's packages (None where
+    nothing was measured): the note that --tileable's bake prints (N722)."""
+    measured = [m for m in texture_set.maps if not _said_tileable(m) and m.seam is not None]
+    if not measured:
+        return None
+    seams = "; ".join(f"{m.map}: {m.seam.text()}" for m in measured)
+    if tileable(texture_set):
+        return (f"the tiling analysis could not show that {texture_set.material}'s maps tile (W720), but their "
+                f"seams measure no larger than the steps inside them ({seams}): the packages repeat them")
+    return (f"{texture_set.material}'s maps do not tile: their seams measure larger than the steps inside them "
+            f"({seams}): the packages clamp them to the edge")
 
 
 def height_span(metadata: Mapping):
