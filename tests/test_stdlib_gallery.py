@@ -105,11 +105,16 @@ TILEABLE = [p for p in MATERIALS if "--tileable" in paragraph(header(p), "Tiles:
 
 @pytest.mark.parametrize("path", TILEABLE, ids=_ids(TILEABLE))
 def test_tiles_where_the_header_says_so(path):
-    """The last column continues into the first, and the last row into the
-    first, no more abruptly than neighbouring pixels inside differ."""
-    settings = BakeSettings(width=64, height=64, samples=1, tileable=True)
+    """The tiling analysis finds nothing that cannot tile, and the last column
+    continues into the first, and the last row into the first, no more
+    abruptly than neighbouring pixels inside differ.  (Four samples: at one,
+    a hard edge's step depends on where the pixels fall on it, and brick's
+    mortar line across the wrap came out 0.8% steeper than the largest
+    inside.)"""
+    settings = BakeSettings(width=64, height=64, samples=4, tileable=True)
     res = matc.bake_texture(str(path), settings=settings)
     assert res.ok
+    assert not [d.message for d in res.diagnostics if d.code == "W720"], path.stem
     s = seam(res.pixels)
     assert s.tiles, (path.stem, s)
 
