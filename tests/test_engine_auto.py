@@ -187,6 +187,8 @@ def test_a_bitmap_past_the_texture_size_limit_bakes_with_numpy_and_says_so(tmp_p
     assert r.engine == "numpy" and "texture size limit" in r.note and r.note.endswith("baked with numpy instead")
     _, px = read(tmp_path / "p.exr")
     assert np.array_equal(bits(px), bits(bake_array(m, BakeSettings(width=300, height=300), ctx)))
+    r = run("bake", str(src), "-o", str(tmp_path / "q.exr"), "--size", "300x300", "--bitmap", f"3={picture}")
+    assert r.exit_code == 0 and "matc bake: gl: the bitmap of node 3 is 20x3" in r.output, r.output
 
 
 def test_stdlib_bakes_with_auto_as_with_numpy():
