@@ -348,10 +348,10 @@ def axis_tiling(a: Affine, axis: str, reach: Optional[tuple] = None):
         period = PERIOD                 # the lattice's own period already repeats
     elif PERIOD % cells and not (-PERIOD < low and high < PERIOD):
         period = math.gcd(cells, PERIOD)
-        reach = (f"reaches {low:g} to {high:g}, outside (-{PERIOD}, {PERIOD})" if known else
+        where = (f"reaches {low:g} to {high:g}, outside (-{PERIOD}, {PERIOD})" if known else
                  "adds a periodic term of unknown range")
         note = ((note + "; and ") if note else f"its {axis} ({a.text()}) spans {cells} lattice cells, but ") + (
-            f"it {reach}, where only a period dividing {PERIOD} holds: the noise repeats every {period} "
+            f"it {where}, where only a period dividing {PERIOD} holds: the noise repeats every {period} "
             f"cells instead of {cells}")
     return AxisTiling(period, scale, note)
 
