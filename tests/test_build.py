@@ -145,6 +145,15 @@ def test_a_failing_target_does_not_stop_the_others(tmp_path):
     ("[build]\n[[build.target]]\nsources = ['materials/*.mat']\nsamples = 'many'\n", "matc.toml:4:1", "'samples' must be int"),
     ("[build]\n[[build.target]]\nsources = ['materials/*.mat']\nout = 'o/{colour}.png'\n", "matc.toml:4:1", "unknown fields {colour}"),
     ("[lint]\n", "matc.toml", "no [build] table"),
+    # a [build] out's problem is at its own line, not at the target that uses it
+    ("[build]\nout = 'o/{colour}.png'\n[[build.target]]\nsources = ['materials/*.mat']\n", "matc.toml:2:1",
+     "unknown fields {colour}"),
+    ("[build]\nout = '../{material}.png'\n[[build.target]]\nsources = ['materials/*.mat']\n", "matc.toml:2:1",
+     "outside the project"),
+    ("[build]\n[[build.target]]\nsources = ['materials/*.mat']\nout = 'o/../../{material}.png'\n", "matc.toml:4:1",
+     "outside the project"),
+    ("[build]\nrecord = '../victim.txt'\n[[build.target]]\nsources = ['materials/*.mat']\n", "matc.toml:2:1",
+     "the record would write ../victim.txt, outside the project"),
 ])
 def test_a_bad_manifest_is_e930_with_its_place_and_exit_2(tmp_path, manifest, where, says):
     lib = _library(tmp_path, manifest)
@@ -152,6 +161,64 @@ def test_a_bad_manifest_is_e930_with_its_place_and_exit_2(tmp_path, manifest, wh
     err = r.stderr.decode()
     assert r.returncode == 2 and "E930" in err and where in err and says in err, err
     assert not (lib / "out").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["lib"]       # nothing beside the project either
+
+
+def _escaping_library(tmp_path: Path, **fields) -> tuple[Path, Path]:
+    """A project a/b/proj whose manifest sets ``fields`` of [build], and a
+    folder outside it, holding a file a bad manifest would overwrite."""
+    lib = _library(tmp_path / "a" / "b", "[build]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in fields.items())
+                   + "[[build.target]]\nsources = ['materials/alone.mat']\nsizes = ['4']\nformats = ['png']\n")
+    outside = tmp_path / "etc"
+    outside.mkdir()
+    (outside / "victim.txt").write_text("precious\n")
+    return lib, outside
+
+
+@pytest.mark.parametrize("fields", [
+    {"out": "../../../etc/x_{material}.png"},
+    {"out": "ABS/x_{material}.png"},                      # an absolute path
+    {"out": "link/x_{material}.png"},                     # through a link out of the project
+    {"out": "o/{material}.png", "record": "../../../etc/victim.txt"},
+    {"out": "o/{material}.png", "record": "ABS/victim.txt"},
+])
+def test_outputs_and_the_record_stay_inside_the_project(tmp_path, fields):
+    lib, outside = _escaping_library(tmp_path, **{k: v.replace("ABS", str(tmp_path / "etc"))
+                                                  for k, v in fields.items()})
+    (lib / "link").symlink_to(outside, target_is_directory=True)
+    r = matc("build", cwd=lib)
+    err = r.stderr.decode()
+    assert r.returncode == 2 and "E930" in err and "outside the project" in err and "matc.toml:" in err, err
+    assert sorted(p.name for p in outside.iterdir()) == ["victim.txt"]
+    assert (outside / "victim.txt").read_text() == "precious\n"
+    assert not (lib / "o").exists()
+    # named on the command line, the folder may take them
+    r = matc("build", "--allow-output-dir", str(outside), cwd=lib)
+    assert r.returncode == 0, r.stderr
+    assert "x_alone.png" in {p.name for p in outside.iterdir()} or (lib / "o" / "alone.png").is_file()
+
+
+def test_two_outputs_that_are_one_file_through_a_link_are_refused(tmp_path):
+    lib = _library(tmp_path, "[build]\n[[build.target]]\nsources = ['materials/alone.mat']\nsizes = ['4']\n"
+                             "formats = ['png']\nout = 'build/{material}.png'\n"
+                             "[[build.target]]\nsources = ['materials/alone.mat']\nsizes = ['4']\n"
+                             "formats = ['png']\nout = 'alias/{material}.png'\n")
+    (lib / "build").mkdir()
+    (lib / "alias").symlink_to("build", target_is_directory=True)
+    r = matc("build", cwd=lib)
+    err = r.stderr.decode()
+    assert r.returncode == 2 and "E930" in err and "two targets write alias/alone.png" in err, err
+    assert "matc.toml:11:1" in err and "through a link as build/alone.png" in err, err
+    assert list((lib / "build").iterdir()) == []
+
+
+def test_sources_are_named_as_the_manifest_names_them(tmp_path):
+    lib = _library(tmp_path, "[build]\n[[build.target]]\nsources = ['broken.mat']\nmaterials = ['broken']\n"
+                             "sizes = ['4']\n")
+    (lib / "broken.mat").write_text("material broken {\n    output color(front: nowhere)\n}\n")
+    r = matc("build", cwd=lib)
+    err = r.stderr.decode()
+    assert r.returncode == 1 and "\nbroken.mat:2:" in "\n" + err and "./broken.mat" not in err, err
 
 
 def test_pyproject_tool_matc_build(tmp_path):

@@ -24,8 +24,8 @@ from typing import Callable
 
 import numpy as np
 
-from matc.build.local import Made, _in_root, _relative, bake_request
-from matc.build.manifest import Target
+from matc.build.local import Made, _relative, bake_request
+from matc.build.manifest import Target, in_root
 from matc.build.record import file_hash
 from matc.diagnostics import MatcError, diag
 
@@ -79,13 +79,13 @@ def _prepare(t: Target, root: str, client) -> _Target:
     from matc.runtime.render import prepare_bake
     st = _Target(t)
     try:
-        known = {p: file_hash(_in_root(root, p)) for p in t.files()}
-        out = _in_root(root, t.out)
+        known = {p: file_hash(in_root(root, p)) for p in t.files()}
+        out = in_root(root, t.out)
         settings, context = bake_request(t, root)
-        got, job = prepare_bake(_in_root(root, t.source), out, settings=settings, material=t.material,
+        got, job = prepare_bake(in_root(root, t.source), out, settings=settings, material=t.material,
                                 context=context)
         st.report = format_text(got.diagnostics)
-        st.inputs = {_relative(root, _in_root(root, p)): h for p, h in known.items()}
+        st.inputs = {_relative(root, in_root(root, p)): h for p, h in known.items()}
         st.inputs.update({_relative(root, p): file_hash(p) for p in (*got.imports, *got.shipped_bitmaps)})
         if job is None:
             st.made = Made(t.out, got.exit_status() or 1, st.report)
@@ -174,7 +174,7 @@ def _write(st: _Target, inflight: deque, top_up, root: str) -> Made:
             yield rows[0], rows[1], np.require(px, requirements=["C", "W", "O"])
 
     try:
-        out = _in_root(root, st.target.out)
+        out = in_root(root, st.target.out)
         os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
         description, _ = inflight[0][2].result()
         bake_to_file(st.job.material, st.job.settings, out, st.job.context,

@@ -9,7 +9,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
-from matc.build.manifest import Target
+from matc.build.manifest import Target, in_root
 from matc.build.record import file_hash
 
 
@@ -20,10 +20,6 @@ class Made:
     status: int                     # matc bake's exit status; 0 made
     report: str = ""                # its diagnostics, rendered as matc bake prints them
     inputs: dict = field(default_factory=dict)   # relative path -> sha256 of what it read
-
-
-def _in_root(root: str, path: str) -> str:
-    return path if os.path.isabs(path) else os.path.join(root, path)
 
 
 def _relative(root: str, path: str) -> str:
@@ -51,10 +47,10 @@ def bake_request(target: Target, root: str):
                             engine=o.get("engine", "auto"), shrink_constant=o.get("shrink_constant", False))
     env = o.get("environment")
     if env and env.startswith("image:"):
-        env = "image:" + _in_root(root, env[len("image:"):])
-    context = ContextOptions(scene=_in_root(root, o["scene"]) if o.get("scene") else None,
+        env = "image:" + in_root(root, env[len("image:"):])
+    context = ContextOptions(scene=in_root(root, o["scene"]) if o.get("scene") else None,
                              layers=tuple(o.get("layers", ())),
-                             bitmaps=tuple(f"{k}={_in_root(root, v)}" for k, _, v in
+                             bitmaps=tuple(f"{k}={in_root(root, v)}" for k, _, v in
                                            (b.partition("=") for b in o.get("bitmaps", ()))),
                              lights=tuple(o.get("lights", ())), environment=env, time=o.get("time"),
                              alternative=o.get("alternative"))
@@ -66,13 +62,13 @@ def make_target(target: Target, root: str) -> Made:
     from matc import api
     from matc.report import format_text
     try:
-        known = {p: file_hash(_in_root(root, p)) for p in target.files()}
-        out = _in_root(root, target.out)
+        known = {p: file_hash(in_root(root, p)) for p in target.files()}
+        out = in_root(root, target.out)
         os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
         settings, context = bake_request(target, root)
-        res = api.bake_texture(_in_root(root, target.source), out, settings=settings, material=target.material,
+        res = api.bake_texture(in_root(root, target.source), out, settings=settings, material=target.material,
                                context=context)
-        inputs = {_relative(root, _in_root(root, p)): h for p, h in known.items()}
+        inputs = {_relative(root, in_root(root, p)): h for p, h in known.items()}
         inputs.update({_relative(root, p): file_hash(p) for p in (*res.imports, *res.shipped_bitmaps)})
         return Made(target.out, res.exit_status(), format_text(res.diagnostics), inputs)
     except Exception as e:          # a target that breaks fails alone (and says how)

@@ -63,6 +63,7 @@ class Target:
     width: int
     height: int
     options: tuple              # sorted (name, value) of OPTIONS, values JSON-able
+    span: Optional[Span] = field(default=None, compare=False)   # its 'out' in the manifest
 
     @property
     def settings(self) -> dict:
@@ -93,13 +94,60 @@ class Manifest:
     targets: tuple = ()
     record: str = "build/.matc-build.json"
     materials_listed: dict = field(default_factory=dict)
+    record_span: Optional[Span] = None
+
+
+def in_root(root: str, path: str) -> str:
+    """``path`` (relative to the manifest's folder ``root``) as a path to open:
+    named as the manifest names it when the manifest is in the current directory."""
+    if os.path.isabs(path) or root in ("", "."):
+        return path
+    return os.path.join(root, path)
+
+
+def _inside(real: str, folder: str) -> bool:
+    try:
+        return os.path.commonpath([real, folder]) == folder
+    except ValueError:              # another drive
+        return False
+
+
+def check_outputs(targets, root: str, record: str, record_span: Optional[Span] = None,
+                  allow: tuple = ()) -> list:
+    """E930 for every output, and the record, that lies outside the project
+    (``root``, or an ``allow`` directory), links resolved; and for two that
+    are one file (the same path, or one through a link)."""
+    folders = [os.path.realpath(d) for d in (root or ".", *allow)]
+    problems, seen = [], {}
+    where = "the project directory" + (" and --allow-output-dir" if allow else "")
+    for what, path, span in [("the record", record, record_span),
+                             *((_describe(t), t.out, t.span) for t in targets)]:
+        real = os.path.realpath(in_root(root, path))
+        if not any(_inside(real, f) for f in folders):
+            problems.append(diag("E930", f"{what} would write {display_path(path)}, outside {where} "
+                                         f"({display_path(folders[0])}); --allow-output-dir DIR allows DIR",
+                                 span))
+            continue
+        key = os.path.normcase(real)
+        if key in seen:
+            other, other_path = seen[key]
+            link = "" if os.path.normpath(other_path) == os.path.normpath(path) else \
+                f", one through a link as {display_path(other_path)}"
+            problems.append(diag("E930", f"two targets write {display_path(path)} ({other} and {what}{link}); "
+                                         f"put {{material}}, {{map}}, {{size}} or {{ext}} in 'out'", span))
+            continue
+        seen[key] = (what, path)
+    return problems
 
 
 def _where(text: str, path: str, key: str, table_index: Optional[int]) -> Span:
     """The line:col of ``key`` in the manifest (the n-th [[build.target]] when given)."""
     lines = text.split("\n")
     start = 0
-    if table_index is not None:
+    if table_index is None:         # a key of [build] itself
+        start = next((i for i, line in enumerate(lines)
+                      if re.match(r"\s*\[\s*(tool\.matc\.)?build\s*\]", line)), 0)
+    else:
         seen = -1
         for i, line in enumerate(lines):
             if re.match(r"\s*\[\[\s*(tool\.matc\.)?build\.target\s*\]\]", line):
@@ -164,7 +212,14 @@ def expand(build: dict, text: str, path: str) -> Manifest:
         problems.append(diag("E930", msg, _where(text, path, key, index)))
 
     default_out = build.get("out", DEFAULT_OUT)
-    record = build.get("record", str(Path(_static_prefix(default_out)) / ".matc-build.json"))
+    problem = _pattern_problem(default_out)
+    if problem:
+        bad(problem, "out")
+        default_out = None
+    record = build.get("record", str(Path(_static_prefix(default_out or DEFAULT_OUT)) / ".matc-build.json"))
+    if not isinstance(record, str) or not record:
+        bad("'record' must be a path", "record")
+        record = ".matc-build.json"
     for key in build:
         if key not in ("out", "record", "target"):
             bad(f"unknown key '{display(key)}' in [build] (known: out, record, target)", key)
@@ -179,22 +234,25 @@ def expand(build: dict, text: str, path: str) -> Manifest:
         if not isinstance(spec, dict):
             bad(f"target {i + 1} is not a table", "target")
             continue
-        targets += _expand_one(spec, i, root, default_out, bad)
-    by_out: dict[str, Target] = {}
-    for t in targets:
-        if "{material}" in t.out:
-            continue                # told apart once the materials are known (resolve_materials)
-        other = by_out.get(os.path.normcase(os.path.normpath(t.out)))
-        if other is not None:
-            bad(f"two targets write {display_path(t.out)} ({_describe(other)} and {_describe(t)}); "
-                f"put {{material}}, {{map}}, {{size}} or {{ext}} in 'out'", "out")
-            break
-        by_out[os.path.normcase(os.path.normpath(t.out))] = t
+        out_span = _where(text, path, "out", i if "out" in spec else None)
+        targets += _expand_one(spec, i, root, default_out, out_span, bad)
     if len(targets) > MAX_TARGETS:
         bad(f"the manifest expands to {len(targets):,} targets (at most {MAX_TARGETS:,})", "target")
     if problems:
         raise MatcError(problems)
-    return Manifest(path, root, tuple(targets), record)
+    record_key = "record" if "record" in build else "out" if "out" in build else None
+    return Manifest(path, root, tuple(targets), record,
+                    record_span=_where(text, path, record_key, None) if record_key else None)
+
+
+def _pattern_problem(out) -> Optional[str]:
+    """Why ``out`` is not an output pattern, or None."""
+    if not isinstance(out, str) or not out:
+        return "'out' must be a path pattern"
+    unknown = set(re.findall(r"\{[^}]*\}", out)) - FIELDS
+    if unknown:
+        return f"'out' has unknown fields {', '.join(sorted(unknown))} (known: {', '.join(sorted(FIELDS))})"
+    return None
 
 
 def _describe(t: Target) -> str:
@@ -225,7 +283,7 @@ def _size(text: str) -> Optional[tuple[int, int]]:
     return w, int(m.group(2) or w)
 
 
-def _expand_one(spec: dict, i: int, root: str, default_out: str, bad) -> list[Target]:
+def _expand_one(spec: dict, i: int, root: str, default_out: Optional[str], out_span: Span, bad) -> list[Target]:
     known = set(AXES) | set(OPTIONS) | {"out"}
     for key in spec:
         if key not in known:
@@ -275,12 +333,10 @@ def _expand_one(spec: dict, i: int, root: str, default_out: str, bad) -> list[Ta
             continue
         options.append((name, tuple(v) if kind is list else v))
     out = spec.get("out", default_out)
-    if not isinstance(out, str) or not out:
-        bad("'out' must be a path pattern", "out", i)
-        return []
-    unknown = set(re.findall(r"\{[^}]*\}", out)) - FIELDS
-    if unknown:
-        bad(f"'out' has unknown fields {', '.join(sorted(unknown))} (known: {', '.join(sorted(FIELDS))})", "out", i)
+    problem = _pattern_problem(out) if "out" in spec else None
+    if problem:
+        bad(problem, "out", i)
+    if problem or out is None:      # (a bad [build] out is reported once, at its line)
         return []
     opts = tuple(sorted(options))
     targets = []
@@ -291,7 +347,7 @@ def _expand_one(spec: dict, i: int, root: str, default_out: str, bad) -> list[Ta
         path = out
         for k, v in fields.items():
             path = path.replace("{" + k + "}", v)
-        targets.append(Target(path, src, None if mat == "*" else mat, mp, w, h, opts))
+        targets.append(Target(path, src, None if mat == "*" else mat, mp, w, h, opts, out_span))
     return targets
 
 
@@ -305,30 +361,24 @@ def material_names(source: str) -> Optional[list[str]]:
     return None if has_errors(got.diagnostics) and not names else names
 
 
-def resolve_materials(manifest: Manifest, names=material_names) -> tuple[list[Target], list]:
+def resolve_materials(manifest: Manifest, names=material_names, allow: tuple = ()) -> tuple[list[Target], list]:
     """Targets with "*" turned into one target per material of the source (a
     file of functions only has none); a source that cannot be read or has
-    errors stays one target, which fails with its diagnostics."""
+    errors stays one target, which fails with its diagnostics.  The problems:
+    outputs outside the project or that clash (check_outputs)."""
     out, problems = [], []
     cache: dict[str, list[str]] = {}
     for t in manifest.targets:
         if t.material is not None:
             out.append(t)
             continue
-        src = os.path.join(manifest.root, t.source)
+        src = in_root(manifest.root, t.source)
         if src not in cache:
             cache[src] = names(src)
         if cache[src] is None:      # baking it reports why, under the source's name
             out.append(dataclasses.replace(t, out=t.out.replace("{material}", Path(t.source).stem)))
             continue
         for name in cache[src]:
-            out.append(Target(t.out.replace("{material}", name), t.source, name, t.map, t.width, t.height,
-                              t.options))
-    seen: dict = {}
-    for t in out:
-        key = os.path.normcase(os.path.normpath(t.out))
-        if key in seen:
-            problems.append(diag("E930", f"two targets write {display_path(t.out)} "
-                                         f"({_describe(seen[key])} and {_describe(t)})"))
-        seen[key] = t
+            out.append(dataclasses.replace(t, out=t.out.replace("{material}", name), material=name))
+    problems = check_outputs(out, manifest.root, manifest.record, manifest.record_span, allow)
     return out, problems

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 from matc.build.local import Made, run_local
-from matc.build.manifest import Target, read_manifest, resolve_materials
+from matc.build.manifest import Target, in_root, read_manifest, resolve_materials
 from matc.build.record import Record
 from matc.diagnostics import MatcError, Outcome
 
@@ -36,19 +36,20 @@ class Built(Outcome):
 
 def build(manifest_path: str, *, force: bool = False, dry_run: bool = False, jobs: Optional[int] = None,
           scheduler: Optional[str] = None, on_made: Optional[Callable[[Made], None]] = None,
-          on_plan: Optional[Callable[[list], None]] = None) -> Built:
+          on_plan: Optional[Callable[[list], None]] = None, allow_output_dirs: tuple = ()) -> Built:
     """Make the stale targets of the manifest at ``manifest_path`` (every one
     with ``force``; none with ``dry_run``, which only plans).  ``jobs``: worker
     processes (default: every core); ``scheduler``: a Dask scheduler address
     (tcp://HOST:PORT) to run on instead.  ``on_plan(planned)`` is told what
-    will be made, ``on_made(made)`` each result as it comes."""
+    will be made, ``on_made(made)`` each result as it comes.  Outputs and the
+    record must lie inside the manifest's folder or ``allow_output_dirs``."""
     got = Built()
     try:
         manifest = read_manifest(manifest_path)
-        targets, problems = resolve_materials(manifest)
+        targets, problems = resolve_materials(manifest, allow=tuple(allow_output_dirs))
         if problems:
             raise MatcError(problems)
-        record = Record.load(os.path.join(manifest.root, manifest.record))
+        record = Record.load(in_root(manifest.root, manifest.record))
         got.record = record.path
         hashes: dict = {}
         for t in targets:

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Optional
 
 from matc import __version__
-from matc.build.manifest import Target
+from matc.build.manifest import Target, in_root
 
 FORMAT = 1
 MISSING = "missing"
@@ -93,12 +93,12 @@ class Record:
         entry = self.entries.get(target.out)
         if entry is None:
             return "never built"
-        if not os.path.isfile(os.path.join(root, target.out)):
+        if not os.path.isfile(in_root(root, target.out)):
             return "its output is missing"
         if entry.get("key") != settings_key(target):
             return "its settings or matc's version changed"
         for rel, h in sorted(entry.get("inputs", {}).items()):
-            if file_hash(os.path.join(root, rel), hashes) != h:
+            if file_hash(in_root(root, rel), hashes) != h:
                 return f"{rel} changed" if h != MISSING else f"{rel} appeared"
         return None
 

@@ -17,9 +17,13 @@ from matc.display import display, display_path
 @click.option("-j", "--jobs", type=click.IntRange(1, 1024), help="Worker processes (default: every core).")
 @click.option("--scheduler", metavar="tcp://HOST:PORT",
               help="Run on this Dask scheduler instead of local processes (needs matc[dask]).")
+@click.option("--allow-output-dir", "allow_output_dirs", multiple=True, metavar="DIR",
+              type=click.Path(file_okay=False),
+              help="Also let outputs and the record be written under DIR (by default they must lie "
+                   "inside the manifest's folder, links resolved). Repeatable.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar, no list of what was made.")
 @color_option
-def command(manifest, dry_run, force, jobs, scheduler, quiet, color):
+def command(manifest, dry_run, force, jobs, scheduler, allow_output_dirs, quiet, color):
     """Bake every target of MANIFEST (default matc.toml: its [build] table;
     or a pyproject.toml's [tool.matc.build]) whose output is missing or whose
     inputs, settings or matc version changed since it was made, as recorded
@@ -46,7 +50,7 @@ def command(manifest, dry_run, force, jobs, scheduler, quiet, color):
 
     try:
         res = build(manifest, force=force, dry_run=dry_run, jobs=jobs, scheduler=scheduler,
-                    on_made=on_made, on_plan=on_plan)
+                    on_made=on_made, on_plan=on_plan, allow_output_dirs=allow_output_dirs)
     finally:
         if bar is not None:
             bar.end()
