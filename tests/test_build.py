@@ -267,6 +267,32 @@ def test_ctrl_c_leaves_no_partial_file_and_a_consistent_record(tmp_path):
     assert all(file_hash(str(lib / f)) != "missing" for f in rec["outputs"])
 
 
+@pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="POSIX signals")
+def test_a_build_killed_outright_leaves_no_output_the_record_calls_fresh(tmp_path):
+    """Build; edit a source; kill the next build once it replaced an output;
+    revert the source: the next build remakes what the killed one replaced."""
+    lib = _library(tmp_path, MANIFEST.replace('sizes = ["16", "8x4"]', 'sizes = ["192", "128"]')
+                   .replace('formats = ["exr", "png"]', 'formats = ["exr", "png"]\nsamples = 16'))
+    assert build(str(lib / "matc.toml"), jobs=1).exit_status() == 0
+    before = _outputs(lib)
+    src = lib / "materials" / "uses.mat"
+    original = src.read_text()
+    src.write_text(original.replace("tint(noise", "tint(0.5 * noise"))
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    p = subprocess.Popen([sys.executable, "-m", "matc", "build", "-j", "1", "-q"], cwd=lib, env=env,
+                         stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    uses = [k for k in before if "/uses/" in k]
+    while time.monotonic() < deadline and p.poll() is None and \
+            all((lib / k).read_bytes() == before[k] for k in uses):
+        time.sleep(0.005)
+    p.kill()
+    assert p.wait(30) == -signal.SIGKILL, "the build ended before an output was replaced"
+    src.write_text(original)
+    assert build(str(lib / "matc.toml"), jobs=1).exit_status() == 0
+    assert _outputs(lib) == before
+
+
 def test_lint_reads_a_matc_toml_that_holds_a_build_manifest(tmp_path):
     """One matc.toml holds lint's settings and the [build] table side by side."""
     lib = _library(tmp_path, 'ignore = ["W401"]\n' + MANIFEST)

@@ -67,6 +67,12 @@ def build(manifest_path: str, *, force: bool = False, dry_run: bool = False, job
 
 def _make(got: Built, targets: list[Target], root: str, record: Record, jobs, scheduler, on_made) -> None:
     by_out = {t.out: t for t in targets}
+    # Before any output is replaced, the record stops vouching for it: a build
+    # killed outright (SIGKILL, power) leaves those targets stale, never a file
+    # the record calls fresh but that was baked from other inputs.
+    for t in targets:
+        record.forget(t)
+    record.save()
     last_save = [time.monotonic()]
 
     def made(m: Made) -> None:
