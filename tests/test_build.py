@@ -241,7 +241,14 @@ def test_dry_run_lists_and_makes_nothing(tmp_path):
 
 
 @pytest.mark.skipif(not hasattr(signal, "SIGINT") or os.name != "posix", reason="POSIX signals")
-def test_ctrl_c_leaves_no_partial_file_and_a_consistent_record(tmp_path):
+@pytest.mark.parametrize("signame, group", [
+    ("SIGINT", True),           # as a terminal's Ctrl-C: the whole process group
+    ("SIGTERM", False),         # kill PID: the build's own process only
+    ("SIGHUP", False),
+    ("SIGKILL", False),         # no clean-up in the build: its workers notice and end
+])
+def test_a_signal_leaves_no_partial_file_a_consistent_record_and_no_process(tmp_path, signame, group):
+    signum = getattr(signal, signame)
     lib = _library(tmp_path, MANIFEST.replace('sizes = ["16", "8x4"]', 'sizes = ["512", "384", "256"]')
                    .replace('formats = ["exr", "png"]', 'formats = ["exr"]\nsamples = 16'))
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -250,9 +257,27 @@ def test_ctrl_c_leaves_no_partial_file_and_a_consistent_record(tmp_path):
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not list((lib / "out").rglob("*.exr")):
         time.sleep(0.05)
-    os.killpg(p.pid, signal.SIGINT)       # as a terminal's Ctrl-C: the whole process group
+    if group:
+        os.killpg(p.pid, signum)
+    else:
+        os.kill(p.pid, signum)
     _, err = p.communicate(timeout=120)
-    assert p.returncode == 128 + signal.SIGINT, err.decode()
+    if signame != "SIGKILL":
+        assert p.returncode == 128 + signum, err.decode()
+        assert f"interrupted by {signame}" in err.decode()
+    # no worker (nor the forkserver) outlives the build, or goes on baking
+    made_then = sorted((lib / "out").rglob("*"))
+    for _ in range(100):
+        try:
+            os.killpg(p.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        os.killpg(p.pid, signal.SIGKILL)
+        pytest.fail("a process of the build outlived it")
+    if signame != "SIGKILL":     # (killed outright, a worker still removes its temporary file)
+        assert sorted((lib / "out").rglob("*")) == made_then
     left = [f.name for f in (lib / "out").rglob("*") if "matc-tmp" in f.name]
     assert left == []
     rec = json.loads((lib / "out" / ".matc-build.json").read_text())

@@ -121,18 +121,55 @@ def _worker_start() -> None:
     The build already runs a target per core: a target's bake starts no band
     workers of its own (matc.runtime.workers), which would put cores x cores
     processes on the cores."""
-    import os
     import signal
     os.environ["MATC_BAKE_PROCESSES"] = "1"
     if hasattr(signal, "SIGINT"):
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _watch_parent()
+
+
+def _watch_parent() -> None:
+    """A worker whose build is gone (killed outright, SIGKILL) stops baking and
+    ends, as on SIGTERM: nothing outlives the build.  (The parent's sentinel is
+    the build's own process also under forkserver.)"""
+    import multiprocessing
+    import threading
+    parent = multiprocessing.parent_process()
+    if parent is None:
+        return
+
+    def watch():
+        from multiprocessing.connection import wait
+        try:
+            wait([parent.sentinel])
+        except (OSError, ValueError):
+            return
+        import signal
+        if hasattr(signal, "SIGTERM"):
+            os.kill(os.getpid(), signal.SIGTERM)    # a bake under way removes its temporary file
+        time.sleep(10)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="matc-build-parent", daemon=True).start()
+
+
+def _make_in_worker(target: Target, root: str) -> Made:
+    """make_target in a pool worker: a signal that stopped its bake (the file
+    being written already removed) ends the worker, which would otherwise
+    take the next target."""
+    from matc.system.atomic import Interrupted
+    try:
+        return make_target(target, root)
+    except Interrupted as e:
+        os._exit(e.exit_status)
 
 
 def run_local(targets: list[Target], root: str, jobs: int, on_made: Callable[[Made], None]) -> None:
     """Make ``targets`` on ``jobs`` processes (in this one when jobs is 1),
     calling ``on_made`` in this process as each one finishes, in the order
-    they finish.  Ctrl-C (KeyboardInterrupt, Interrupted) stops the workers and
-    propagates; what finished before was passed to ``on_made``."""
+    they finish.  Ctrl-C, SIGTERM or SIGHUP (KeyboardInterrupt, Interrupted: see
+    matc.build.plan) stop the workers and propagate; what finished before was
+    passed to ``on_made``."""
     if jobs <= 1 or len(targets) <= 1:
         for t in targets:
             on_made(make_target(t, root))
@@ -141,7 +178,7 @@ def run_local(targets: list[Target], root: str, jobs: int, on_made: Callable[[Ma
     pool = ProcessPoolExecutor(max_workers=min(jobs, len(targets)), mp_context=_pool_context(),
                                initializer=_worker_start)
     try:
-        pending = {pool.submit(make_target, t, root): t for t in targets}
+        pending = {pool.submit(_make_in_worker, t, root): t for t in targets}
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for f in done:

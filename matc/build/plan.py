@@ -88,11 +88,16 @@ def _make(got: Built, targets: list[Target], root: str, record: Record, jobs, sc
         if on_made:
             on_made(m)
 
-    try:
-        if scheduler:
-            from matc.build.distributed import run_distributed
-            run_distributed(targets, root, scheduler, made)
-        else:
-            run_local(targets, root, jobs or os.cpu_count() or 1, made)
-    finally:
-        record.save()       # also when interrupted: what finished is recorded, nothing else
+    from matc.system.atomic import signals_raise
+    # SIGTERM and SIGHUP stop a build as Ctrl-C does (Interrupted): the workers
+    # end, the record is saved (the signals ignored meanwhile), matc says so
+    # and exits 128 + the signal.
+    with signals_raise():
+        try:
+            if scheduler is not None:
+                from matc.build.distributed import run_distributed
+                run_distributed(targets, root, scheduler, made)
+            else:
+                run_local(targets, root, jobs or os.cpu_count() or 1, made)
+        finally:
+            record.save()       # also when interrupted: what finished is recorded, nothing else
