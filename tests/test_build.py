@@ -106,6 +106,30 @@ def test_deleting_an_imported_file_remakes_and_fails_its_dependents_only(tmp_pat
     assert {t.out for t, _ in again.planned} == {m.out for m in res.failed}
 
 
+def test_how_an_import_resolves_is_part_of_what_is_up_to_date(tmp_path, monkeypatch):
+    """A file that would now be found first for an import, or another search
+    path, remakes what imported the stdlib's file: as --force would."""
+    lib = _library(tmp_path, "[build]\n[[build.target]]\nsources = ['materials/std.mat']\nsizes = ['8']\n")
+    (lib / "materials" / "std.mat").write_text(
+        'import "common.mat"\nmaterial std {\n    output color(front: tint(noise(perlin, uv_scaled(3)), '
+        'rgb(0.8, 0.6, 0.4)))\n}\n')
+    monkeypatch.delenv("MATC_PATH", raising=False)
+    assert build(str(lib / "matc.toml"), jobs=1).exit_status() == 0
+    assert build(str(lib / "matc.toml"), dry_run=True).planned == []
+    (lib / "materials" / "common.mat").write_text((STD / "common.mat").read_text().replace(
+        "fn uv_scaled(s) = uv() * s", "fn uv_scaled(s) = uv() * s * 2"))
+    plan = build(str(lib / "matc.toml"), dry_run=True)
+    assert [why for _, why in plan.planned] == ["materials/common.mat appeared"]
+    (lib / "materials" / "common.mat").unlink()
+    other = tmp_path / "elsewhere"
+    other.mkdir()
+    (other / "common.mat").write_text((STD / "common.mat").read_text().replace("uv() * s", "uv() * s * 3"))
+    monkeypatch.setenv("MATC_PATH", str(other))
+    plan = build(str(lib / "matc.toml"), dry_run=True)
+    assert [why for _, why in plan.planned] == [
+        "where its imports are found changed (import-path, MATC_PATH, approx-error)"]
+
+
 def test_settings_and_force_remake(tmp_path):
     lib = _library(tmp_path)
     build(str(lib / "matc.toml"), jobs=2)

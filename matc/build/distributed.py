@@ -24,7 +24,7 @@ from typing import Callable
 
 import numpy as np
 
-from matc.build.local import Made, _relative, bake_request
+from matc.build.local import Made, bake_request, target_inputs
 from matc.build.manifest import Target, in_root
 from matc.build.record import file_hash
 from matc.diagnostics import MatcError, diag
@@ -85,8 +85,7 @@ def _prepare(t: Target, root: str, client) -> _Target:
         got, job = prepare_bake(in_root(root, t.source), out, settings=settings, material=t.material,
                                 context=context)
         st.report = format_text(got.diagnostics)
-        st.inputs = {_relative(root, in_root(root, p)): h for p, h in known.items()}
-        st.inputs.update({_relative(root, p): file_hash(p) for p in (*got.imports, *got.shipped_bitmaps)})
+        st.inputs = target_inputs(t, root, known, got.imports, got.shipped_bitmaps)
         if job is None:
             st.made = Made(t.out, got.exit_status() or 1, st.report)
             return st

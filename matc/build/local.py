@@ -57,6 +57,18 @@ def bake_request(target: Target, root: str):
     return settings, context
 
 
+def target_inputs(target: Target, root: str, known: dict, imports, bitmaps) -> dict:
+    """What the record keeps of a bake's inputs (relative path -> sha256 or
+    MISSING): ``known`` (target.files(), hashed before the bake), the files its
+    imports read, bitmaps, and where a file would shadow an import (record.shadows)."""
+    from matc.build.record import MISSING, resolution, shadows
+    inputs = {_relative(root, in_root(root, p)): h for p, h in known.items()}
+    inputs.update({_relative(root, p): file_hash(p) for p in (*imports, *bitmaps)})
+    search = resolution(in_root(root, target.source)).get("search", [])
+    inputs.update({_relative(root, p): MISSING for p in shadows([in_root(root, target.source)], imports, search)})
+    return inputs
+
+
 def make_target(target: Target, root: str) -> Made:
     """Bake ``target`` (in whatever process this runs); never raises."""
     from matc import api
@@ -68,8 +80,7 @@ def make_target(target: Target, root: str) -> Made:
         settings, context = bake_request(target, root)
         res = api.bake_texture(in_root(root, target.source), out, settings=settings, material=target.material,
                                context=context)
-        inputs = {_relative(root, in_root(root, p)): h for p, h in known.items()}
-        inputs.update({_relative(root, p): file_hash(p) for p in (*res.imports, *res.shipped_bitmaps)})
+        inputs = target_inputs(target, root, known, res.imports, res.shipped_bitmaps)
         return Made(target.out, res.exit_status(), format_text(res.diagnostics), inputs)
     except Exception as e:          # a target that breaks fails alone (and says how)
         return Made(target.out, 2, f"matc build: {target.out}: {type(e).__name__}: {e}\n")

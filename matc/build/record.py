@@ -4,17 +4,21 @@ output, what made it (the settings, matc's version, the equivalent
 source, every file that imports, bitmaps, the scene, environment images).
 
 A target is up to date when its output exists, its record entry has the
-same settings and matc version, and every file the entry lists still has
-the recorded hash (a missing file never does).  Imports are learnt while
-baking, as make learns them from a depfile: an edit to an imported file, a
-new import, or a deleted one all change some recorded hash.
+same settings and matc version, the same import search (the configuration's
+import-path, $MATC_PATH, the stdlib: ``resolution``), and every file the
+entry lists still has the recorded hash (a missing file never does).
+Imports are learnt while baking, as make learns them from a depfile: an edit
+to an imported file, a new import, or a deleted one all change some recorded
+hash.  So does a file that would now be found first for an import read from
+the search path (a new ``common.mat`` beside the importer): where one could
+appear is recorded as missing (``shadows``).
 """
 from __future__ import annotations
 
 import hashlib
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
@@ -72,10 +76,52 @@ def _quote(s: str) -> str:
     return shlex.quote(s)
 
 
+def resolution(source: str) -> dict:
+    """Where ``source``'s imports are looked for after its own folder, and the
+    configured approx-error: what decides its bytes besides its files."""
+    from matc.diagnostics import MatcError
+    from matc.frontend.loader import stdlib_dirs
+    from matc.project.config import Configs
+    try:
+        settings = Configs().for_path(source)
+    except MatcError:               # a broken configuration: the bake says why, and fails
+        return {"config": "unreadable"}
+    return {"search": [os.path.realpath(d) for d in stdlib_dirs(settings.import_path)],
+            "approx_error": settings.approx_error}
+
+
+def shadows(files, imports, search) -> list[str]:
+    """Paths that do not exist but, created, would be found before an import
+    that was read from a ``search`` directory: the same name beside a file
+    that may import it (``files``, ``imports``), or in an earlier directory."""
+    out: list[str] = []
+    folders = sorted({os.path.dirname(os.path.realpath(f)) for f in (*files, *imports)})
+    for real in imports:
+        for i, d in enumerate(search):
+            try:
+                if os.path.commonpath([real, d]) != d:
+                    continue
+            except ValueError:
+                continue
+            name = os.path.relpath(real, d)
+            for p in [os.path.join(f, name) for f in folders if f != d] + [os.path.join(e, name) for e in search[:i]]:
+                if p != real and p not in out and file_hash(p) == MISSING:
+                    out.append(p)
+            break
+    return out
+
+
 @dataclass
 class Record:
     path: str                       # the record file
     entries: dict                   # output (relative to the root) -> entry
+    resolutions: dict = field(default_factory=dict)     # source -> resolution(source), this build's
+
+    def resolution(self, target: Target, root: str) -> dict:
+        src = in_root(root, target.source)
+        if src not in self.resolutions:
+            self.resolutions[src] = resolution(src)
+        return self.resolutions[src]
 
     @classmethod
     def load(cls, path: str) -> "Record":
@@ -97,6 +143,8 @@ class Record:
             return "its output is missing"
         if entry.get("key") != settings_key(target):
             return "its settings or matc's version changed"
+        if entry.get("resolution") != self.resolution(target, root):
+            return "where its imports are found changed (import-path, MATC_PATH, approx-error)"
         for rel, h in sorted(entry.get("inputs", {}).items()):
             if file_hash(in_root(root, rel), hashes) != h:
                 return f"{rel} changed" if h != MISSING else f"{rel} appeared"
@@ -106,6 +154,7 @@ class Record:
         """Remember that ``target`` was made from ``inputs`` (relative path -> hash)."""
         self.entries[target.out] = {"key": settings_key(target), "matc": __version__,
                                     "command": bake_command(target), "settings": target.settings,
+                                    "resolution": self.resolution(target, root),
                                     "inputs": dict(sorted(inputs.items()))}
 
     def forget(self, target: Target) -> None:
