@@ -61,8 +61,9 @@ class Cluster:
                                     "--nthreads", "1", "--host", "127.0.0.1", "--dashboard-address",
                                     "127.0.0.1:0", "--no-nanny", "--preload", str(PRELOAD))
                         for _ in range(workers)]
-        with distributed.Client(self.address, timeout=30) as c:
-            c.wait_for_workers(workers, timeout=60)
+        if workers:
+            with distributed.Client(self.address, timeout=30) as c:
+                c.wait_for_workers(workers, timeout=60)
 
     def _start(self, module, *args):
         return subprocess.Popen([sys.executable, "-m", module, *args], env=self.env, cwd=self.dir,
@@ -138,3 +139,63 @@ def test_an_unreachable_scheduler_is_a_clear_error(tmp_path):
     res = build(str(lib / "matc.toml"), scheduler="tcp://127.0.0.1:9")
     assert res.exit_status() == 2
     assert [d.code for d in res.diagnostics] == ["E901"] and "cannot reach" in res.diagnostics[0].message
+
+
+@pytest.mark.parametrize("address", ["foo", "tcp://", "tcp://h:notaport", "http://127.0.0.1:8786", "inproc://x",
+                                     "tcp://[::1:8786", "tcp://127.0.0.1:0", "tcp://127.0.0.1:65536", ""])
+def test_a_malformed_scheduler_address_is_a_usage_error_at_once(tmp_path, address):
+    lib = _library(tmp_path, ["a"])
+    start = time.monotonic()
+    res = build(str(lib / "matc.toml"), scheduler=address)
+    assert res.exit_status() == 2 and not res.made
+    assert [d.code for d in res.diagnostics] == ["E901"] and "is not an address like tcp://HOST:PORT" in \
+        res.diagnostics[0].message
+    assert time.monotonic() - start < 5 and not (lib / "out").exists()
+
+
+def test_an_empty_scheduler_on_the_command_line_builds_nothing(tmp_path):
+    from cli_support import matc
+    lib = _library(tmp_path, ["a"])
+    r = matc("build", "--scheduler", "", cwd=lib)
+    err = r.stderr.decode()
+    assert r.returncode == 2 and "E901" in err and "Traceback" not in err, err
+    assert not (lib / "out").exists()
+
+
+def test_no_worker_at_the_start_says_it_waits_and_gives_up(tmp_path):
+    from cli_support import matc
+    cluster = Cluster(tmp_path, workers=0)
+    try:
+        lib = _library(tmp_path, ["a"])
+        shutil.copy(ROOT / "stdlib_materials" / "common.mat", lib / "materials" / "common.mat")
+        start = time.monotonic()
+        r = matc("build", "--scheduler", cluster.address, "--worker-wait", "2", cwd=lib)
+        err = r.stderr.decode()
+        assert r.returncode == 2, err
+        assert f"matc build: waiting for a Dask worker at {cluster.address}" in err
+        assert "E901" in err and "no Dask worker" in err and "Traceback" not in err, err
+        assert time.monotonic() - start < 40
+    finally:
+        cluster.close()
+
+
+def test_every_worker_killed_mid_build_gives_up_with_the_record_saved(tmp_path, cluster, capfd):
+    lib = _library(tmp_path, [f"w{i}" for i in range(6)])
+    shutil.copy(ROOT / "stdlib_materials" / "common.mat", lib / "materials" / "common.mat")
+    notes = []
+
+    def on_made(made):
+        for w in cluster.workers:
+            if w.poll() is None:
+                w.kill()
+                w.wait(30)
+
+    res = build(str(lib / "matc.toml"), scheduler=cluster.address, on_made=on_made, on_note=notes.append,
+                worker_wait=2)
+    assert res.exit_status() == 2 and [d.code for d in res.diagnostics] == ["E901"], [m.report for m in res.made]
+    assert any(n.startswith("waiting for a Dask worker") for n in notes), notes
+    rec = json.loads((lib / "out" / ".matc-build.json").read_text())
+    done = {m.out for m in res.made if m.status == 0}
+    assert done and set(rec["outputs"]) == done
+    # Dask's own log lines come through on_note, never raw on standard error
+    assert " - distributed." not in capfd.readouterr().err

@@ -12,3 +12,7 @@ The stages, each a module:
 A target runs through matc.runtime.render.bake_texture, the same code path as
 ``matc bake``, so a built file is byte for byte what ``matc bake`` writes.
 """
+
+#: How long a distributed build waits while the cluster has no worker before
+#: it gives up with E901 (matc build --worker-wait).
+WORKER_WAIT_S = 60.0

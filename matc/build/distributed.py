@@ -17,21 +17,30 @@ the bands), so a distributed build is byte for byte a local one.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import logging
 import os
+import re
+import time
 from collections import deque
-from typing import Callable
+from typing import Callable, Optional
 
 import numpy as np
 
+from matc.build import WORKER_WAIT_S
 from matc.build.local import Made, bake_request, target_inputs
 from matc.build.manifest import Target, in_root
 from matc.build.record import file_hash
 from matc.diagnostics import MatcError, diag
+from matc.display import display
 
 BAND_POINTS = 1 << 18           # points per task: 4 tasks for a 1024² bake; ~1 MiB of pixels each
 WINDOW_PER_WORKER = 3           # bands in flight per worker: one running, two queued
 CONNECT_TIMEOUT_S = 10
+POLL_S = 1.0                    # how often a wait looks at the cluster's workers
+#: tcp:// or tls://, a host name, IPv4 address or bracketed IPv6 address, a port.
+_ADDRESS = re.compile(r"(tcp|tls)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9](?:[A-Za-z0-9.-]*[A-Za-z0-9])?):(\d{1,5})")
 
 _started: dict = {}             # on a worker: the engines started for recent jobs (job key -> engine)
 
@@ -103,8 +112,19 @@ def _prepare(t: Target, root: str, client) -> _Target:
     return st
 
 
+def check_address(scheduler: str) -> None:
+    """MatcError E901 unless ``scheduler`` is tcp://HOST:PORT (or tls://): checked
+    before Dask is asked to connect, which on a malformed address hangs and
+    prints a traceback at exit."""
+    m = _ADDRESS.fullmatch(scheduler)
+    if m is None or not 1 <= int(m.group(3)) <= 65535:
+        raise MatcError([diag("E901", f"--scheduler '{display(scheduler)}' is not an address like tcp://HOST:PORT "
+                                      "(or tls://HOST:PORT; an IPv6 host in brackets, a port 1 to 65535)")])
+
+
 def connect(scheduler: str):
     """A client of the scheduler at ``scheduler`` (MatcError E901 when there is none to reach)."""
+    check_address(scheduler)
     try:
         from distributed import Client
     except ImportError:
@@ -115,17 +135,96 @@ def connect(scheduler: str):
         raise MatcError([diag("E901", f"cannot reach the Dask scheduler at {scheduler}: {e}")])
 
 
-def run_distributed(targets: list[Target], root: str, scheduler: str, on_made: Callable[[Made], None]) -> None:
-    """Make ``targets`` on the cluster behind ``scheduler``; ``on_made`` as run_local."""
-    client = connect(scheduler)
+class _NoWorkers(Exception):
+    """The cluster had no worker for longer than the build waits."""
+
+
+class _Cluster:
+    """The client, and the wait for workers: said once when it starts, given
+    up (_NoWorkers) after ``wait_s`` seconds without any worker."""
+
+    def __init__(self, client, scheduler: str, wait_s: float, on_note: Callable[[str], None]):
+        self.client, self.scheduler, self.wait_s, self.on_note = client, scheduler, wait_s, on_note
+        self.alone_since: Optional[float] = None
+
+    def workers(self) -> int:
+        try:
+            return len(self.client.nthreads())
+        except Exception:           # the scheduler itself went away: as good as no worker
+            return 0
+
+    def check(self) -> None:
+        """Note how long the cluster has had no worker; _NoWorkers when too long."""
+        if self.workers():
+            self.alone_since = None
+            return
+        now = time.monotonic()
+        if self.alone_since is None:
+            self.alone_since = now
+            self.on_note(f"waiting for a Dask worker at {self.scheduler} "
+                         f"(giving up after {self.wait_s:g} s; --worker-wait)")
+        elif now - self.alone_since >= self.wait_s:
+            raise _NoWorkers()
+
+    def result(self, fut):
+        """``fut``'s result, however long it takes while the cluster has workers."""
+        from distributed import TimeoutError as DaskTimeout
+        while True:
+            try:
+                return fut.result(timeout=POLL_S)
+            except (DaskTimeout, TimeoutError):
+                self.check()
+
+
+@contextlib.contextmanager
+def _dask_logging(on_note: Callable[[str], None]):
+    """While inside, Dask's log records of WARNING and above go to ``on_note``
+    as one line each ("dask: ..."), not raw to standard error."""
+    class Note(logging.Handler):
+        def emit(self, record):
+            with contextlib.suppress(Exception):
+                on_note(f"dask: {display(record.getMessage())}")
+
+    handler = Note(logging.WARNING)
+    saved = []
+    names = ["distributed", "tornado", "bokeh"]
+    names += [n for n in logging.root.manager.loggerDict if n.split(".")[0] in names and n not in names]
+    for name in names:
+        log = logging.getLogger(name)
+        saved.append((log, log.handlers[:], log.propagate))
+        top = "." not in name
+        log.handlers = [handler] if top else []
+        log.propagate = not top
     try:
-        workers = max(1, len(client.scheduler_info().get("workers", {})))
-        _run(targets, root, client, WINDOW_PER_WORKER * workers, on_made)
+        yield
     finally:
-        client.close()
+        for log, handlers, propagate in saved:
+            log.handlers, log.propagate = handlers, propagate
 
 
-def _run(targets, root, client, window: int, on_made) -> None:
+def run_distributed(targets: list[Target], root: str, scheduler: str, on_made: Callable[[Made], None],
+                    on_note: Callable[[str], None] = lambda note: None, worker_wait: float = WORKER_WAIT_S) -> None:
+    """Make ``targets`` on the cluster behind ``scheduler``; ``on_made`` as
+    run_local; ``on_note(line)`` is told of waits and of Dask's warnings.
+    MatcError E901 when no worker is there for ``worker_wait`` seconds."""
+    with _dask_logging(on_note):
+        client = connect(scheduler)
+        try:
+            cluster = _Cluster(client, scheduler, worker_wait, on_note)
+            try:
+                while not cluster.workers():
+                    cluster.check()
+                    time.sleep(POLL_S)
+                _run(targets, root, cluster, WINDOW_PER_WORKER * max(1, cluster.workers()), on_made)
+            except _NoWorkers:
+                raise MatcError([diag("E901", f"no Dask worker at {scheduler} for {worker_wait:g} s; gave up "
+                                              "(--worker-wait sets how long to wait)")]) from None
+        finally:
+            client.close()
+
+
+def _run(targets, root, cluster: _Cluster, window: int, on_made) -> None:
+    client = cluster.client
     todo = iter(targets)
     inflight: deque = deque()       # (_Target, rows, future) in file order; rows None: failed early
 
@@ -154,10 +253,10 @@ def _run(targets, root, client, window: int, on_made) -> None:
             on_made(st.made)
             top_up()
             continue
-        on_made(_write(st, inflight, top_up, root))
+        on_made(_write(st, inflight, top_up, root, cluster))
 
 
-def _write(st: _Target, inflight: deque, top_up, root: str) -> Made:
+def _write(st: _Target, inflight: deque, top_up, root: str, cluster: _Cluster) -> Made:
     """Write ``st``'s file from its bands at the head of ``inflight``."""
     from matc.report import format_text
     from matc.runtime.bake import bake_to_file
@@ -166,7 +265,7 @@ def _write(st: _Target, inflight: deque, top_up, root: str) -> Made:
         for _ in st.bands:
             _st, rows, fut = inflight.popleft()
             top_up()
-            _desc, px = fut.result()
+            _desc, px = cluster.result(fut)
             fut.release()
             # A small array comes back from the cluster read-only (a view of the
             # message); OpenImageIO's binding refuses those.
@@ -175,10 +274,12 @@ def _write(st: _Target, inflight: deque, top_up, root: str) -> Made:
     try:
         out = in_root(root, st.target.out)
         os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
-        description, _ = inflight[0][2].result()
+        description, _ = cluster.result(inflight[0][2])
         bake_to_file(st.job.material, st.job.settings, out, st.job.context,
                      source_sha256=st.job.source_sha256, bands=(st.engine, description, bands()))
         return Made(st.target.out, 0, st.report, st.inputs)
+    except _NoWorkers:
+        raise
     except MatcError as e:
         return Made(st.target.out, 2, st.report + format_text(e.diagnostics))
     except Exception as e:          # a band raised on its worker: this target fails, the others go on

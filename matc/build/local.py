@@ -109,7 +109,12 @@ class Progress:
         sys.stderr.flush()
 
     def end(self) -> None:
-        if self.enabled and self.done:
+        if self.done:
+            self.clear()
+
+    def clear(self) -> None:
+        """Take the line off the terminal (before another line is written; the next target redraws it)."""
+        if self.enabled:
             sys.stderr.write("\r\033[K")
             sys.stderr.flush()
 

@@ -36,15 +36,22 @@ class Built(Outcome):
 
 def build(manifest_path: str, *, force: bool = False, dry_run: bool = False, jobs: Optional[int] = None,
           scheduler: Optional[str] = None, on_made: Optional[Callable[[Made], None]] = None,
-          on_plan: Optional[Callable[[list], None]] = None, allow_output_dirs: tuple = ()) -> Built:
+          on_plan: Optional[Callable[[list], None]] = None, allow_output_dirs: tuple = (),
+          on_note: Optional[Callable[[str], None]] = None, worker_wait: Optional[float] = None) -> Built:
     """Make the stale targets of the manifest at ``manifest_path`` (every one
     with ``force``; none with ``dry_run``, which only plans).  ``jobs``: worker
     processes (default: every core); ``scheduler``: a Dask scheduler address
     (tcp://HOST:PORT) to run on instead.  ``on_plan(planned)`` is told what
-    will be made, ``on_made(made)`` each result as it comes.  Outputs and the
-    record must lie inside the manifest's folder or ``allow_output_dirs``."""
+    will be made, ``on_made(made)`` each result as it comes, ``on_note(line)``
+    what a distributed build waits for and Dask's warnings.  Outputs and the
+    record must lie inside the manifest's folder or ``allow_output_dirs``.
+    ``worker_wait``: how long a distributed build waits with no worker
+    (default WORKER_WAIT_S) before it gives up (E901)."""
     got = Built()
     try:
+        if scheduler is not None:       # a usage error before anything is read
+            from matc.build.distributed import check_address
+            check_address(scheduler)
         manifest = read_manifest(manifest_path)
         targets, problems = resolve_materials(manifest, allow=tuple(allow_output_dirs))
         if problems:
@@ -59,13 +66,25 @@ def build(manifest_path: str, *, force: bool = False, dry_run: bool = False, job
             on_plan(got.planned)
         if dry_run or not got.planned:
             return got
-        _make(got, [t for t, _ in got.planned], manifest.root, record, jobs, scheduler, on_made)
+        run = _runner(jobs, scheduler, on_note, worker_wait)
+        _make(got, [t for t, _ in got.planned], manifest.root, record, run, on_made)
     except MatcError as e:
         got.diagnostics.extend(e.diagnostics)
     return got
 
 
-def _make(got: Built, targets: list[Target], root: str, record: Record, jobs, scheduler, on_made) -> None:
+def _runner(jobs, scheduler, on_note, worker_wait) -> Callable:
+    """run(targets, root, made): on this machine's processes or on the cluster."""
+    if scheduler is None:
+        return lambda targets, root, made: run_local(targets, root, jobs or os.cpu_count() or 1, made)
+    from matc.build import WORKER_WAIT_S
+    from matc.build.distributed import run_distributed
+    wait = WORKER_WAIT_S if worker_wait is None else worker_wait
+    return lambda targets, root, made: run_distributed(targets, root, scheduler, made, on_note or (lambda n: None),
+                                                       wait)
+
+
+def _make(got: Built, targets: list[Target], root: str, record: Record, run: Callable, on_made) -> None:
     by_out = {t.out: t for t in targets}
     # Before any output is replaced, the record stops vouching for it: a build
     # killed outright (SIGKILL, power) leaves those targets stale, never a file
@@ -94,10 +113,6 @@ def _make(got: Built, targets: list[Target], root: str, record: Record, jobs, sc
     # and exits 128 + the signal.
     with signals_raise():
         try:
-            if scheduler is not None:
-                from matc.build.distributed import run_distributed
-                run_distributed(targets, root, scheduler, made)
-            else:
-                run_local(targets, root, jobs or os.cpu_count() or 1, made)
+            run(targets, root, made)
         finally:
             record.save()       # also when interrupted: what finished is recorded, nothing else

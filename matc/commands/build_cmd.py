@@ -5,6 +5,7 @@ import sys
 
 import click
 
+from matc.build import WORKER_WAIT_S
 from matc.commands.common import show
 from matc.commands.options import color_option
 from matc.display import display, display_path
@@ -17,13 +18,16 @@ from matc.display import display, display_path
 @click.option("-j", "--jobs", type=click.IntRange(1, 1024), help="Worker processes (default: every core).")
 @click.option("--scheduler", metavar="tcp://HOST:PORT",
               help="Run on this Dask scheduler instead of local processes (needs matc[dask]).")
+@click.option("--worker-wait", type=click.FloatRange(0, 1e6), default=WORKER_WAIT_S, show_default=True,
+              metavar="SECONDS",
+              help="With --scheduler: how long to wait while the cluster has no worker before giving up (exit 2).")
 @click.option("--allow-output-dir", "allow_output_dirs", multiple=True, metavar="DIR",
               type=click.Path(file_okay=False),
               help="Also let outputs and the record be written under DIR (by default they must lie "
                    "inside the manifest's folder, links resolved). Repeatable.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar, no list of what was made.")
 @color_option
-def command(manifest, dry_run, force, jobs, scheduler, allow_output_dirs, quiet, color):
+def command(manifest, dry_run, force, jobs, scheduler, worker_wait, allow_output_dirs, quiet, color):
     """Bake every target of MANIFEST (default matc.toml: its [build] table;
     or a pyproject.toml's [tool.matc.build]) whose output is missing or whose
     inputs, settings or matc version changed since it was made, as recorded
@@ -48,9 +52,15 @@ def command(manifest, dry_run, force, jobs, scheduler, allow_output_dirs, quiet,
         if bar is not None:
             bar(made)
 
+    def on_note(line):
+        if bar is not None:
+            bar.clear()
+        click.echo(f"matc build: {line}", err=True)
+
     try:
         res = build(manifest, force=force, dry_run=dry_run, jobs=jobs, scheduler=scheduler,
-                    on_made=on_made, on_plan=on_plan, allow_output_dirs=allow_output_dirs)
+                    on_made=on_made, on_plan=on_plan, allow_output_dirs=allow_output_dirs, on_note=on_note,
+                    worker_wait=worker_wait)
     finally:
         if bar is not None:
             bar.end()
