@@ -178,6 +178,10 @@ def test_a_failing_target_does_not_stop_the_others(tmp_path):
      "outside the project"),
     ("[build]\nrecord = '../victim.txt'\n[[build.target]]\nsources = ['materials/*.mat']\n", "matc.toml:2:1",
      "the record would write ../victim.txt, outside the project"),
+    ("[build]\nrecord = 'matc.toml'\n[[build.target]]\nsources = ['materials/*.mat']\n", "matc.toml:2:1",
+     "the record would overwrite the manifest"),
+    ("[build]\nrecord = 'materials/alone.mat'\n[[build.target]]\nsources = ['materials/*.mat']\n", "matc.toml:2:1",
+     "the record would overwrite the source materials/alone.mat"),
 ])
 def test_a_bad_manifest_is_e930_with_its_place_and_exit_2(tmp_path, manifest, where, says):
     lib = _library(tmp_path, manifest)

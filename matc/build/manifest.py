@@ -113,12 +113,17 @@ def _inside(real: str, folder: str) -> bool:
 
 
 def check_outputs(targets, root: str, record: str, record_span: Optional[Span] = None,
-                  allow: tuple = ()) -> list:
+                  allow: tuple = (), manifest: Optional[str] = None) -> list:
     """E930 for every output, and the record, that lies outside the project
-    (``root``, or an ``allow`` directory), links resolved; and for two that
-    are one file (the same path, or one through a link)."""
+    (``root``, or an ``allow`` directory), links resolved; for one that is the
+    manifest or a source; and for two that are one file (the same path, or
+    one through a link)."""
     folders = [os.path.realpath(d) for d in (root or ".", *allow)]
     problems, seen = [], {}
+    for path in sorted({t.source for t in targets}):
+        seen[os.path.normcase(os.path.realpath(in_root(root, path)))] = ("the source", path)
+    if manifest is not None:
+        seen[os.path.normcase(os.path.realpath(manifest))] = ("the manifest", manifest)
     where = "the project directory" + (" and --allow-output-dir" if allow else "")
     for what, path, span in [("the record", record, record_span),
                              *((_describe(t), t.out, t.span) for t in targets)]:
@@ -129,6 +134,10 @@ def check_outputs(targets, root: str, record: str, record_span: Optional[Span] =
                                  span))
             continue
         key = os.path.normcase(real)
+        if key in seen and seen[key][0] in ("the source", "the manifest"):
+            problems.append(diag("E930", f"{what} would overwrite {seen[key][0]} {display_path(seen[key][1])}",
+                                 span))
+            continue
         if key in seen:
             other, other_path = seen[key]
             link = "" if os.path.normpath(other_path) == os.path.normpath(path) else \
@@ -380,5 +389,5 @@ def resolve_materials(manifest: Manifest, names=material_names, allow: tuple = (
             continue
         for name in cache[src]:
             out.append(dataclasses.replace(t, out=t.out.replace("{material}", name), material=name))
-    problems = check_outputs(out, manifest.root, manifest.record, manifest.record_span, allow)
+    problems = check_outputs(out, manifest.root, manifest.record, manifest.record_span, allow, manifest.path)
     return out, problems

@@ -47,6 +47,8 @@ def build(manifest_path: str, *, force: bool = False, dry_run: bool = False, job
     record must lie inside the manifest's folder or ``allow_output_dirs``.
     ``worker_wait``: how long a distributed build waits with no worker
     (default WORKER_WAIT_S) before it gives up (E901)."""
+    from matc.system.atomic import forget_inputs
+    forget_inputs()     # a build is a run: files an earlier one read (their inodes reused since) are not its inputs
     got = Built()
     try:
         if scheduler is not None:       # a usage error before anything is read

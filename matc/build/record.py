@@ -105,7 +105,7 @@ def shadows(files, imports, search) -> list[str]:
                 continue
             name = os.path.relpath(real, d)
             for p in [os.path.join(f, name) for f in folders if f != d] + [os.path.join(e, name) for e in search[:i]]:
-                if p != real and p not in out and file_hash(p) == MISSING:
+                if p != real and p not in out and not os.path.isfile(p):
                     out.append(p)
             break
     return out
