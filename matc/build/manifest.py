@@ -243,7 +243,9 @@ def expand(build: dict, text: str, path: str) -> Manifest:
         if not isinstance(spec, dict):
             bad(f"target {i + 1} is not a table", "target")
             continue
-        out_span = _where(text, path, "out", i if "out" in spec else None)
+        # Where its 'out' comes from: its own, [build]'s, or (the default) its table.
+        out_span = _where(text, path, "out", i) if "out" in spec else \
+            _where(text, path, "out", None) if "out" in build else _where(text, path, "[[", i)
         targets += _expand_one(spec, i, root, default_out, out_span, bad)
     if len(targets) > MAX_TARGETS:
         bad(f"the manifest expands to {len(targets):,} targets (at most {MAX_TARGETS:,})", "target")
