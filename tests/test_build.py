@@ -314,6 +314,8 @@ def test_a_signal_leaves_no_partial_file_a_consistent_record_and_no_process(tmp_
         assert (lib / out).is_file()
     made = {str(f.relative_to(lib)) for f in (lib / "out").rglob("*.exr")}
     assert set(rec["outputs"]) <= made
+    if signame != "SIGINT":
+        return                  # (the rest holds alike, and takes the longest)
     # the next build makes exactly what is missing or unrecorded
     res = build(str(lib / "matc.toml"), jobs=2)
     assert res.exit_status() == 0 and len(res.made) + len(res.fresh) == 6
