@@ -106,6 +106,30 @@ def test_deleting_an_imported_file_remakes_and_fails_its_dependents_only(tmp_pat
     assert {t.out for t, _ in again.planned} == {m.out for m in res.failed}
 
 
+def test_how_an_import_resolves_is_part_of_what_is_up_to_date(tmp_path, monkeypatch):
+    """A file that would now be found first for an import, or another search
+    path, remakes what imported the stdlib's file: as --force would."""
+    lib = _library(tmp_path, "[build]\n[[build.target]]\nsources = ['materials/std.mat']\nsizes = ['8']\n")
+    (lib / "materials" / "std.mat").write_text(
+        'import "common.mat"\nmaterial std {\n    output color(front: tint(noise(perlin, uv_scaled(3)), '
+        'rgb(0.8, 0.6, 0.4)))\n}\n')
+    monkeypatch.delenv("MATC_PATH", raising=False)
+    assert build(str(lib / "matc.toml"), jobs=1).exit_status() == 0
+    assert build(str(lib / "matc.toml"), dry_run=True).planned == []
+    (lib / "materials" / "common.mat").write_text((STD / "common.mat").read_text().replace(
+        "fn uv_scaled(s) = uv() * s", "fn uv_scaled(s) = uv() * s * 2"))
+    plan = build(str(lib / "matc.toml"), dry_run=True)
+    assert [why for _, why in plan.planned] == ["materials/common.mat appeared"]
+    (lib / "materials" / "common.mat").unlink()
+    other = tmp_path / "elsewhere"
+    other.mkdir()
+    (other / "common.mat").write_text((STD / "common.mat").read_text().replace("uv() * s", "uv() * s * 3"))
+    monkeypatch.setenv("MATC_PATH", str(other))
+    plan = build(str(lib / "matc.toml"), dry_run=True)
+    assert [why for _, why in plan.planned] == [
+        "where its imports are found changed (import-path, MATC_PATH, approx-error)"]
+
+
 def test_settings_and_force_remake(tmp_path):
     lib = _library(tmp_path)
     build(str(lib / "matc.toml"), jobs=2)
@@ -145,6 +169,19 @@ def test_a_failing_target_does_not_stop_the_others(tmp_path):
     ("[build]\n[[build.target]]\nsources = ['materials/*.mat']\nsamples = 'many'\n", "matc.toml:4:1", "'samples' must be int"),
     ("[build]\n[[build.target]]\nsources = ['materials/*.mat']\nout = 'o/{colour}.png'\n", "matc.toml:4:1", "unknown fields {colour}"),
     ("[lint]\n", "matc.toml", "no [build] table"),
+    # a [build] out's problem is at its own line, not at the target that uses it
+    ("[build]\nout = 'o/{colour}.png'\n[[build.target]]\nsources = ['materials/*.mat']\n", "matc.toml:2:1",
+     "unknown fields {colour}"),
+    ("[build]\nout = '../{material}.png'\n[[build.target]]\nsources = ['materials/*.mat']\n", "matc.toml:2:1",
+     "outside the project"),
+    ("[build]\n[[build.target]]\nsources = ['materials/*.mat']\nout = 'o/../../{material}.png'\n", "matc.toml:4:1",
+     "outside the project"),
+    ("[build]\nrecord = '../victim.txt'\n[[build.target]]\nsources = ['materials/*.mat']\n", "matc.toml:2:1",
+     "the record would write ../victim.txt, outside the project"),
+    ("[build]\nrecord = 'matc.toml'\n[[build.target]]\nsources = ['materials/*.mat']\n", "matc.toml:2:1",
+     "the record would overwrite the manifest"),
+    ("[build]\nrecord = 'materials/alone.mat'\n[[build.target]]\nsources = ['materials/*.mat']\n", "matc.toml:2:1",
+     "the record would overwrite the source materials/alone.mat"),
 ])
 def test_a_bad_manifest_is_e930_with_its_place_and_exit_2(tmp_path, manifest, where, says):
     lib = _library(tmp_path, manifest)
@@ -152,6 +189,64 @@ def test_a_bad_manifest_is_e930_with_its_place_and_exit_2(tmp_path, manifest, wh
     err = r.stderr.decode()
     assert r.returncode == 2 and "E930" in err and where in err and says in err, err
     assert not (lib / "out").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["lib"]       # nothing beside the project either
+
+
+def _escaping_library(tmp_path: Path, **fields) -> tuple[Path, Path]:
+    """A project a/b/proj whose manifest sets ``fields`` of [build], and a
+    folder outside it, holding a file a bad manifest would overwrite."""
+    lib = _library(tmp_path / "a" / "b", "[build]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in fields.items())
+                   + "[[build.target]]\nsources = ['materials/alone.mat']\nsizes = ['4']\nformats = ['png']\n")
+    outside = tmp_path / "etc"
+    outside.mkdir()
+    (outside / "victim.txt").write_text("precious\n")
+    return lib, outside
+
+
+@pytest.mark.parametrize("fields", [
+    {"out": "../../../etc/x_{material}.png"},
+    {"out": "ABS/x_{material}.png"},                      # an absolute path
+    {"out": "link/x_{material}.png"},                     # through a link out of the project
+    {"out": "o/{material}.png", "record": "../../../etc/victim.txt"},
+    {"out": "o/{material}.png", "record": "ABS/victim.txt"},
+])
+def test_outputs_and_the_record_stay_inside_the_project(tmp_path, fields):
+    lib, outside = _escaping_library(tmp_path, **{k: v.replace("ABS", str(tmp_path / "etc"))
+                                                  for k, v in fields.items()})
+    (lib / "link").symlink_to(outside, target_is_directory=True)
+    r = matc("build", cwd=lib)
+    err = r.stderr.decode()
+    assert r.returncode == 2 and "E930" in err and "outside the project" in err and "matc.toml:" in err, err
+    assert sorted(p.name for p in outside.iterdir()) == ["victim.txt"]
+    assert (outside / "victim.txt").read_text() == "precious\n"
+    assert not (lib / "o").exists()
+    # named on the command line, the folder may take them
+    r = matc("build", "--allow-output-dir", str(outside), cwd=lib)
+    assert r.returncode == 0, r.stderr
+    assert "x_alone.png" in {p.name for p in outside.iterdir()} or (lib / "o" / "alone.png").is_file()
+
+
+def test_two_outputs_that_are_one_file_through_a_link_are_refused(tmp_path):
+    lib = _library(tmp_path, "[build]\n[[build.target]]\nsources = ['materials/alone.mat']\nsizes = ['4']\n"
+                             "formats = ['png']\nout = 'build/{material}.png'\n"
+                             "[[build.target]]\nsources = ['materials/alone.mat']\nsizes = ['4']\n"
+                             "formats = ['png']\nout = 'alias/{material}.png'\n")
+    (lib / "build").mkdir()
+    (lib / "alias").symlink_to("build", target_is_directory=True)
+    r = matc("build", cwd=lib)
+    err = r.stderr.decode()
+    assert r.returncode == 2 and "E930" in err and "two targets write alias/alone.png" in err, err
+    assert "matc.toml:11:1" in err and "through a link as build/alone.png" in err, err
+    assert list((lib / "build").iterdir()) == []
+
+
+def test_sources_are_named_as_the_manifest_names_them(tmp_path):
+    lib = _library(tmp_path, "[build]\n[[build.target]]\nsources = ['broken.mat']\nmaterials = ['broken']\n"
+                             "sizes = ['4']\n")
+    (lib / "broken.mat").write_text("material broken {\n    output color(front: nowhere)\n}\n")
+    r = matc("build", cwd=lib)
+    err = r.stderr.decode()
+    assert r.returncode == 1 and "\nbroken.mat:2:" in "\n" + err and "./broken.mat" not in err, err
 
 
 def test_pyproject_tool_matc_build(tmp_path):
@@ -174,7 +269,14 @@ def test_dry_run_lists_and_makes_nothing(tmp_path):
 
 
 @pytest.mark.skipif(not hasattr(signal, "SIGINT") or os.name != "posix", reason="POSIX signals")
-def test_ctrl_c_leaves_no_partial_file_and_a_consistent_record(tmp_path):
+@pytest.mark.parametrize("signame, group", [
+    ("SIGINT", True),           # as a terminal's Ctrl-C: the whole process group
+    ("SIGTERM", False),         # kill PID: the build's own process only
+    ("SIGHUP", False),
+    ("SIGKILL", False),         # no clean-up in the build: its workers notice and end
+])
+def test_a_signal_leaves_no_partial_file_a_consistent_record_and_no_process(tmp_path, signame, group):
+    signum = getattr(signal, signame)
     lib = _library(tmp_path, MANIFEST.replace('sizes = ["16", "8x4"]', 'sizes = ["512", "384", "256"]')
                    .replace('formats = ["exr", "png"]', 'formats = ["exr"]\nsamples = 16'))
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -183,9 +285,27 @@ def test_ctrl_c_leaves_no_partial_file_and_a_consistent_record(tmp_path):
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not list((lib / "out").rglob("*.exr")):
         time.sleep(0.05)
-    os.killpg(p.pid, signal.SIGINT)       # as a terminal's Ctrl-C: the whole process group
+    if group:
+        os.killpg(p.pid, signum)
+    else:
+        os.kill(p.pid, signum)
     _, err = p.communicate(timeout=120)
-    assert p.returncode == 128 + signal.SIGINT, err.decode()
+    if signame != "SIGKILL":
+        assert p.returncode == 128 + signum, err.decode()
+        assert f"interrupted by {signame}" in err.decode()
+    # no worker (nor the forkserver) outlives the build, or goes on baking
+    made_then = sorted((lib / "out").rglob("*"))
+    for _ in range(100):
+        try:
+            os.killpg(p.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        os.killpg(p.pid, signal.SIGKILL)
+        pytest.fail("a process of the build outlived it")
+    if signame != "SIGKILL":     # (killed outright, a worker still removes its temporary file)
+        assert sorted((lib / "out").rglob("*")) == made_then
     left = [f.name for f in (lib / "out").rglob("*") if "matc-tmp" in f.name]
     assert left == []
     rec = json.loads((lib / "out" / ".matc-build.json").read_text())
@@ -194,10 +314,38 @@ def test_ctrl_c_leaves_no_partial_file_and_a_consistent_record(tmp_path):
         assert (lib / out).is_file()
     made = {str(f.relative_to(lib)) for f in (lib / "out").rglob("*.exr")}
     assert set(rec["outputs"]) <= made
+    if signame != "SIGINT":
+        return                  # (the rest holds alike, and takes the longest)
     # the next build makes exactly what is missing or unrecorded
     res = build(str(lib / "matc.toml"), jobs=2)
     assert res.exit_status() == 0 and len(res.made) + len(res.fresh) == 6
     assert all(file_hash(str(lib / f)) != "missing" for f in rec["outputs"])
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="POSIX signals")
+def test_a_build_killed_outright_leaves_no_output_the_record_calls_fresh(tmp_path):
+    """Build; edit a source; kill the next build once it replaced an output;
+    revert the source: the next build remakes what the killed one replaced."""
+    lib = _library(tmp_path, MANIFEST.replace('sizes = ["16", "8x4"]', 'sizes = ["192", "128"]')
+                   .replace('formats = ["exr", "png"]', 'formats = ["exr", "png"]\nsamples = 16'))
+    assert build(str(lib / "matc.toml"), jobs=1).exit_status() == 0
+    before = _outputs(lib)
+    src = lib / "materials" / "uses.mat"
+    original = src.read_text()
+    src.write_text(original.replace("tint(noise", "tint(0.5 * noise"))
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    p = subprocess.Popen([sys.executable, "-m", "matc", "build", "-j", "1", "-q"], cwd=lib, env=env,
+                         stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    uses = [k for k in before if "/uses/" in k]
+    while time.monotonic() < deadline and p.poll() is None and \
+            all((lib / k).read_bytes() == before[k] for k in uses):
+        time.sleep(0.005)
+    p.kill()
+    assert p.wait(30) == -signal.SIGKILL, "the build ended before an output was replaced"
+    src.write_text(original)
+    assert build(str(lib / "matc.toml"), jobs=1).exit_status() == 0
+    assert _outputs(lib) == before
 
 
 def test_lint_reads_a_matc_toml_that_holds_a_build_manifest(tmp_path):

@@ -9,7 +9,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
-from matc.build.manifest import Target
+from matc.build.manifest import Target, in_root
 from matc.build.record import file_hash
 
 
@@ -20,10 +20,6 @@ class Made:
     status: int                     # matc bake's exit status; 0 made
     report: str = ""                # its diagnostics, rendered as matc bake prints them
     inputs: dict = field(default_factory=dict)   # relative path -> sha256 of what it read
-
-
-def _in_root(root: str, path: str) -> str:
-    return path if os.path.isabs(path) else os.path.join(root, path)
 
 
 def _relative(root: str, path: str) -> str:
@@ -51,14 +47,26 @@ def bake_request(target: Target, root: str):
                             engine=o.get("engine", "auto"), shrink_constant=o.get("shrink_constant", False))
     env = o.get("environment")
     if env and env.startswith("image:"):
-        env = "image:" + _in_root(root, env[len("image:"):])
-    context = ContextOptions(scene=_in_root(root, o["scene"]) if o.get("scene") else None,
+        env = "image:" + in_root(root, env[len("image:"):])
+    context = ContextOptions(scene=in_root(root, o["scene"]) if o.get("scene") else None,
                              layers=tuple(o.get("layers", ())),
-                             bitmaps=tuple(f"{k}={_in_root(root, v)}" for k, _, v in
+                             bitmaps=tuple(f"{k}={in_root(root, v)}" for k, _, v in
                                            (b.partition("=") for b in o.get("bitmaps", ()))),
                              lights=tuple(o.get("lights", ())), environment=env, time=o.get("time"),
                              alternative=o.get("alternative"))
     return settings, context
+
+
+def target_inputs(target: Target, root: str, known: dict, imports, bitmaps) -> dict:
+    """What the record keeps of a bake's inputs (relative path -> sha256 or
+    MISSING): ``known`` (target.files(), hashed before the bake), the files its
+    imports read, bitmaps, and where a file would shadow an import (record.shadows)."""
+    from matc.build.record import MISSING, resolution, shadows
+    inputs = {_relative(root, in_root(root, p)): h for p, h in known.items()}
+    inputs.update({_relative(root, p): file_hash(p) for p in (*imports, *bitmaps)})
+    search = resolution(in_root(root, target.source)).get("search", [])
+    inputs.update({_relative(root, p): MISSING for p in shadows([in_root(root, target.source)], imports, search)})
+    return inputs
 
 
 def make_target(target: Target, root: str) -> Made:
@@ -66,14 +74,13 @@ def make_target(target: Target, root: str) -> Made:
     from matc import api
     from matc.report import format_text
     try:
-        known = {p: file_hash(_in_root(root, p)) for p in target.files()}
-        out = _in_root(root, target.out)
+        known = {p: file_hash(in_root(root, p)) for p in target.files()}
+        out = in_root(root, target.out)
         os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
         settings, context = bake_request(target, root)
-        res = api.bake_texture(_in_root(root, target.source), out, settings=settings, material=target.material,
+        res = api.bake_texture(in_root(root, target.source), out, settings=settings, material=target.material,
                                context=context, follow_links=False)     # a name made of the manifest's out
-        inputs = {_relative(root, _in_root(root, p)): h for p, h in known.items()}
-        inputs.update({_relative(root, p): file_hash(p) for p in (*res.imports, *res.shipped_bitmaps)})
+        inputs = target_inputs(target, root, known, res.imports, res.shipped_bitmaps)
         return Made(target.out, res.exit_status(), format_text(res.diagnostics), inputs)
     except Exception as e:          # a target that breaks fails alone (and says how)
         return Made(target.out, 2, f"matc build: {target.out}: {type(e).__name__}: {e}\n")
@@ -102,7 +109,12 @@ class Progress:
         sys.stderr.flush()
 
     def end(self) -> None:
-        if self.enabled and self.done:
+        if self.done:
+            self.clear()
+
+    def clear(self) -> None:
+        """Take the line off the terminal (before another line is written; the next target redraws it)."""
+        if self.enabled:
             sys.stderr.write("\r\033[K")
             sys.stderr.flush()
 
@@ -125,18 +137,55 @@ def _worker_start() -> None:
     The build already runs a target per core: a target's bake starts no band
     workers of its own (matc.runtime.workers), which would put cores x cores
     processes on the cores."""
-    import os
     import signal
     os.environ["MATC_BAKE_PROCESSES"] = "1"
     if hasattr(signal, "SIGINT"):
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _watch_parent()
+
+
+def _watch_parent() -> None:
+    """A worker whose build is gone (killed outright, SIGKILL) stops baking and
+    ends, as on SIGTERM: nothing outlives the build.  (The parent's sentinel is
+    the build's own process also under forkserver.)"""
+    import multiprocessing
+    import threading
+    parent = multiprocessing.parent_process()
+    if parent is None:
+        return
+
+    def watch():
+        from multiprocessing.connection import wait
+        try:
+            wait([parent.sentinel])
+        except (OSError, ValueError):
+            return
+        import signal
+        if hasattr(signal, "SIGTERM"):
+            os.kill(os.getpid(), signal.SIGTERM)    # a bake under way removes its temporary file
+        time.sleep(10)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="matc-build-parent", daemon=True).start()
+
+
+def _make_in_worker(target: Target, root: str) -> Made:
+    """make_target in a pool worker: a signal that stopped its bake (the file
+    being written already removed) ends the worker, which would otherwise
+    take the next target."""
+    from matc.system.atomic import Interrupted
+    try:
+        return make_target(target, root)
+    except Interrupted as e:
+        os._exit(e.exit_status)
 
 
 def run_local(targets: list[Target], root: str, jobs: int, on_made: Callable[[Made], None]) -> None:
     """Make ``targets`` on ``jobs`` processes (in this one when jobs is 1),
     calling ``on_made`` in this process as each one finishes, in the order
-    they finish.  Ctrl-C (KeyboardInterrupt, Interrupted) stops the workers and
-    propagates; what finished before was passed to ``on_made``."""
+    they finish.  Ctrl-C, SIGTERM or SIGHUP (KeyboardInterrupt, Interrupted: see
+    matc.build.plan) stop the workers and propagate; what finished before was
+    passed to ``on_made``."""
     if jobs <= 1 or len(targets) <= 1:
         for t in targets:
             on_made(make_target(t, root))
@@ -145,7 +194,7 @@ def run_local(targets: list[Target], root: str, jobs: int, on_made: Callable[[Ma
     pool = ProcessPoolExecutor(max_workers=min(jobs, len(targets)), mp_context=_pool_context(),
                                initializer=_worker_start)
     try:
-        pending = {pool.submit(make_target, t, root): t for t in targets}
+        pending = {pool.submit(_make_in_worker, t, root): t for t in targets}
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for f in done:
