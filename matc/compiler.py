@@ -85,9 +85,8 @@ def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None,
 
     checks = {p.name for p in PIPELINE if p.kind == "check"}
 
-    from matc.project.config import Configs
+    from matc.project.config import Configs, Overrides
     from matc.diagnostics import MatcError
-    from matc.system.inputs import source_name
 
     diags: list[Diagnostic] = []
     scene = _scene(scene, diags)
@@ -95,14 +94,14 @@ def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None,
     dumps: list = []
     out: list[Material] = []
     imports: set = set()
-    configs = Configs()
+    configs = Configs(Overrides(approx_error=approx_error))
     for p in paths:
         try:        # the configuration's import-path and approx-error hold for compile as for lint
-            settings = configs.for_path(source_name(p) if not isinstance(p, Source) else "-")
+            settings = configs.for_path(p)
         except MatcError as e:
             return CompileResult(None, _sorted(list(e.diagnostics)), dumps)
-        inp = read_input(p, kind, import_path=settings.import_path,
-                         approx_error=approx_error or settings.approx_error, range_context=_range_context(scene))
+        inp = read_input(p, kind, import_path=settings.import_path, approx_error=settings.approx_error,
+                         range_context=_range_context(scene))
         diags += inp.diagnostics
         imports.update(inp.imports)
         for m in _select(inp.materials, materials_wanted, inp.path, diags):
@@ -271,7 +270,7 @@ def lint_inputs(paths: Sequence, *, kind: Optional[str] = None, scene=None, over
     raises MatcError (E902)."""
     from matc.project.config import Configs, Overrides, apply_settings
     from matc.report import remember_source
-    from matc.system.inputs import Source, source_name
+    from matc.system.inputs import source_name
     from matc.project.walk import expand_inputs
 
     configs = Configs(overrides or Overrides())
@@ -283,7 +282,7 @@ def lint_inputs(paths: Sequence, *, kind: Optional[str] = None, scene=None, over
     jobs, settings, keys, raw = [], [], [], []
     for p in paths:
         name = source_name(p)
-        s = configs.for_path(name if not isinstance(p, Source) else "-")
+        s = configs.for_path(p)
         data = _pre_read(p, kind)
         key = None
         if cache and isinstance(p, (str, os.PathLike)) and name != "<stdin>" and data is not None:

@@ -152,13 +152,25 @@ def test_compile_takes_the_import_path_too(tmp_path):
     assert [d.code for d in res.diagnostics] == ["E902"] and res.exit_status() == 2
 
 
+# A value of the wrong kind is reported at the value; an unknown key at the key.
 @pytest.mark.parametrize("text, line, col, words", [
     ('select = ["W401"\nignore = []\n', 2, 1, "not valid TOML"),
     ('select = ["W401"]\n\nfail_on = "warning"\n', 3, 1, "unknown key 'fail_on'"),
-    ('ignore = ["W401"]\nselect = "W401"\n', 2, 1, "must be a list of strings"),
-    ('select = ["W9999"]\n', 1, 1, "not a warning or note code"),
-    ('fail-on = "sometimes"\n', 1, 1, "must be one of"),
-    ('[per-file-ignores]\n  "*.mat" = "W401"\n', 2, 3, "must be a list of strings"),
+    ('ignore = ["W401"]\nselect = "W401"\n', 2, 10, "must be a list of strings"),
+    ('select = ["W401", 1]\n', 1, 10, "'select' must be a list of strings, not one holding a number"),
+    ('select = ["W9999"]\n', 1, 10, "not a warning or note code"),
+    ('fail-on = "sometimes"\n', 1, 11, "must be one of"),
+    ('fail-on = ["error"]\n', 1, 11, "'fail-on' must be one of error, warning, note, never, not an array"),
+    ('\nfail-on   =  {a = 1}\n', 2, 14, "'fail-on' must be one of error, warning, note, never, not a table"),
+    ('extend-exclude = 3\n', 1, 18, "'extend-exclude' must be a list of strings, not a number"),
+    ('import-path = [true]\n', 1, 15, "'import-path' must be a list of strings, not one holding a boolean"),
+    ('per-file-ignores = ["x"]\n', 1, 20, "'per-file-ignores' must be a table"),
+    ('[per-file-ignores]\n  "*.mat" = "W401"\n', 2, 13, "must be a list of strings"),
+    ('per-file-ignores = {"*.mat" = 3}\n', 1, 31, "per-file-ignores '*.mat' must be a list of strings"),
+    ('approx-error = ' + "9" * 400 + '\n', 1, 16, "'approx-error': an approximation error must be a number above 0"),
+    ('approx-error = ' + "9" * 5000 + '\n', 1, 16, "a number too long to read"),
+    ('approx-error = [1]\n', 1, 16, "'approx-error': an approximation error must be a number above 0"),
+    ('approx-error = 1e400\n', 1, 16, "'approx-error': an approximation error must be a number above 0"),
 ])
 def test_a_broken_configuration_is_e902_at_its_place(tmp_path, text, line, col, words):
     cfg = write(tmp_path / "matc.toml", text)
@@ -167,6 +179,63 @@ def test_a_broken_configuration_is_e902_at_its_place(tmp_path, text, line, col, 
     d = e.value.diagnostics[0]
     assert d.code == "E902" and words in d.message, d.message
     assert (d.span.file, d.span.line, d.span.col) == (str(cfg), line, col)
+
+
+@pytest.mark.parametrize("text, line, col, words", [
+    # [tool.ruff]'s select is not the one at fault
+    ('[tool.ruff]\nselect = ["E"]\n[tool.matc]\nselect = "W"\n', 4, 10, "'select' must be a list of strings"),
+    ('[tool]\nmatc = {fail-on = 1}\n', 2, 19, "'fail-on' must be one of"),
+    ('[tool]\nmatc.fail-on = ["x"]\n', 2, 16, "'fail-on' must be one of"),
+    ('[tool]\nmatc = 3\n', 2, 8, "'tool.matc' must be a table"),
+])
+def test_a_broken_pyproject_is_e902_at_the_value_however_spelt(tmp_path, text, line, col, words):
+    cfg = write(tmp_path / "pyproject.toml", text)
+    with pytest.raises(MatcError) as e:
+        load_config(str(cfg))
+    d = e.value.diagnostics[0]
+    assert d.code == "E902" and words in d.message, d.message
+    assert (d.span.line, d.span.col) == (line, col)
+
+
+@pytest.mark.parametrize("table", [
+    '[tool.matc]\nignore = ["W401"]\n',
+    '[tool."matc"]\nignore = ["W401"]\n',
+    "[tool.'matc']\nignore = ['W401']\n",
+    '[tool]\nmatc = {ignore = ["W401"]}\n',
+    '[tool]\nmatc.ignore = ["W401"]\n',
+    'tool.matc.ignore = ["W401"]\n',
+    'tool = {matc = {ignore = ["W401"]}}\n',
+])
+def test_every_toml_spelling_of_tool_matc_is_read(tmp_path, table):
+    write(tmp_path / "pyproject.toml", '[project]\nname = "x"\n' + table if table.startswith("[") else table)
+    f = write(tmp_path / "a.mat", WARNED)
+    assert codes(api.lint(str(f))) == ["W402"]
+
+
+def test_a_type_error_in_the_configuration_exits_2_without_a_traceback(tmp_path):
+    write(tmp_path / "matc.toml", 'fail-on = ["error"]\n')
+    f = write(tmp_path / "a.mat", WARNED)
+    for args in (("lint", f), ("compile", f, "-o", tmp_path / "out.bin")):
+        r = cli(*args)
+        assert r.returncode == 2, r.stderr
+        out = r.stdout + r.stderr
+        assert f"{tmp_path / 'matc.toml'}:1:11: error: 'fail-on' must be one of" in out, out
+        assert "Traceback" not in out and "no .mat" not in out
+    assert not (tmp_path / "out.bin").exists()
+
+
+def test_a_file_1100_directories_deep_finds_its_configuration(tmp_path):
+    write(tmp_path / "matc.toml", 'ignore = ["W401"]\n')
+    deep = tmp_path
+    for _ in range(1100):           # os.makedirs recurses as deep as the tree
+        deep = deep / "d"
+        deep.mkdir()
+    f = write(deep / "a.mat", WARNED)
+    assert codes(api.lint(str(f))) == ["W402"]
+    configs = Configs(Overrides())
+    s = configs.for_path(str(deep / "a.mat"))
+    assert s.source == str(tmp_path / "matc.toml") and s.ignore == ("W401",)
+    assert configs.for_dir(str(deep.parent)) is s       # every directory on the way remembered
 
 
 def test_a_broken_configuration_exits_2_with_file_line_col(tmp_path):

@@ -44,18 +44,22 @@ RAMP_LOWERED = APPROXIMATED | {"floor", "fract", "mod"} | RANGE_FREE
 def parse_approx_error(text) -> float:
     """A target error as the command line and matc.toml write it: a number
     (0.001, 1e-3) or a fraction (1/1024), above 0 and at most 1; ValueError
-    (saying so) otherwise."""
+    (saying so) otherwise.  The one check of the value, for --approx-error
+    and the configuration's approx-error alike."""
     try:
-        if isinstance(text, str) and "/" in text:
+        if isinstance(text, bool):
+            value = math.nan
+        elif isinstance(text, str) and "/" in text:
             num, den = text.split("/", 1)
             value = float(num) / float(den)
         else:
             value = float(text)
-    except (ValueError, ZeroDivisionError, TypeError):
+    except (ValueError, ZeroDivisionError, TypeError, OverflowError):   # OverflowError: an int past 1e308
         value = math.nan
-    if isinstance(text, bool) or not (0.0 < value <= 1.0):
+    if not (0.0 < value <= 1.0):
+        shown = repr(text) if len(repr(text)) <= 40 else repr(text)[:30] + "..."
         raise ValueError(f"an approximation error must be a number above 0 and at most 1, such as 1/1024 "
-                         f"or 0.001, not {text!r}")
+                         f"or 0.001, not {shown}")
     return value
 
 

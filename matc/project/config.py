@@ -107,7 +107,7 @@ class Overrides:
         return replace(s, select=self.select if self.select is not None else s.select,
                        ignore=s.ignore + self.ignore, fail_on=self.fail_on or s.fail_on,
                        extend_exclude=s.extend_exclude + self.exclude,
-                       approx_error=self.approx_error or s.approx_error)
+                       approx_error=self.approx_error if self.approx_error is not None else s.approx_error)
 
 
 def _matches(code: str, selectors) -> bool:
@@ -135,7 +135,12 @@ def selector_problem(s: str) -> Optional[str]:
 
 
 class Configs:
-    """The settings of each input, found once per directory."""
+    """The one resolution of configuration: the settings each input is
+    read with, for lint, lint --fix/--diff, compile, bake, build and the
+    language server alike.  An input's settings are those of the closest
+    configuration file above the FILE (never the current directory's, unless
+    the input is standard input or a Source without a file's name there),
+    with the command line's ``overrides`` on top; found once per directory."""
 
     def __init__(self, overrides: Overrides = Overrides()):
         self.overrides = overrides
@@ -146,31 +151,52 @@ class Configs:
         elif overrides.config is not None:
             self._fixed = overrides.apply(load_config(overrides.config))
 
-    def for_path(self, path: str) -> Settings:
-        """The settings for the input ``path`` ("-": the current directory's)."""
+    def for_path(self, path) -> Settings:
+        """The settings for the input ``path``: a path, "-" or a Source (by
+        its name; "-", "<stdin>": the current directory's)."""
         if self._fixed is not None:
             return self._fixed
-        d = os.getcwd() if path in ("-", "<stdin>") else os.path.dirname(os.path.abspath(path))
-        return self.for_dir(d)
+        name = getattr(path, "name", None) if not isinstance(path, (str, os.PathLike)) else os.fspath(path)
+        if not isinstance(name, str) or name in ("-", "<stdin>"):
+            return self.for_dir(os.getcwd())
+        return self.for_dir(os.path.dirname(os.path.abspath(name)))
 
     def for_dir(self, d: str) -> Settings:
+        """The settings of the files in the directory ``d`` (absolute): walks
+        up, iteratively (a tree thousands of directories deep is fine), and
+        remembers the answer for every directory on the way."""
+        if self._fixed is not None:
+            return self._fixed
+        passed: list[str] = []
         got = self._by_dir.get(d)
-        if got is None:
-            if self._fixed is not None:
-                return self._fixed
+        while got is None:
             found = _config_in(d)
-            parent = os.path.dirname(d)
             if found is not None:
                 got = self.overrides.apply(load_config(found))
-            elif parent != d:
-                got = self.for_dir(parent)
-            else:
+                break
+            passed.append(d)
+            parent = os.path.dirname(d)
+            if parent == d:
                 got = self.overrides.apply(Settings(root=os.getcwd()))
-            self._by_dir[d] = got
+                break
+            d = parent
+            got = self._by_dir.get(d)
+        self._by_dir[d] = got
+        for p in passed:
+            self._by_dir[p] = got
         return got
 
 
+def settings_for(path, overrides: Overrides = Overrides()) -> Settings:
+    """The effective settings of one input (Configs.for_path, uncached): the
+    file's own configuration, then the command line's ``overrides``."""
+    return Configs(overrides).for_path(path)
+
+
 def _config_in(d: str) -> Optional[str]:
+    """The configuration file of the directory ``d``: its matc.toml, else its
+    pyproject.toml when that has a [tool.matc] table, however TOML spells it
+    ([tool.matc], [tool."matc"], tool.matc.key = ..., matc = {...} under [tool])."""
     for name in CONFIG_NAMES:
         p = os.path.join(d, name)
         if not os.path.isfile(p):
@@ -182,8 +208,7 @@ def _config_in(d: str) -> Optional[str]:
                 data = f.read()
         except OSError:
             continue
-        # Only a pyproject.toml that names the table is read as TOML (and its reader imported).
-        if b"tool.matc" in data and _table(_parse(p, data), p) is not None:
+        if _table(_parse(p, data), p) is not None:
             return p
     return None
 
@@ -203,33 +228,111 @@ def _bad(path: str, message: str, line: int = 1, col: int = 1) -> MatcError:
 def _parse(path: str, data: bytes) -> dict:
     toml = _toml()
     try:
-        return toml.loads(data.decode("utf-8"))
+        text = data.decode("utf-8")
     except UnicodeDecodeError as e:
         raise _bad(path, f"a configuration file must be UTF-8: {e.reason}") from None
+    try:
+        return toml.loads(text)
     except toml.TOMLDecodeError as e:
         m = re.search(r"\(at line (\d+), column (\d+)\)", str(e))
         message = re.sub(r"\s*\(at (line \d+, column \d+|end of document)\)", "", str(e))
         lines = data.count(b"\n") + 1
         line, col = (int(m.group(1)), int(m.group(2))) if m else (lines, 1)
         raise _bad(path, f"not valid TOML: {message}", line, col) from None
+    except ValueError:      # an integer of more digits than Python converts (4300)
+        long = re.search(r"[0-9_]{4000,}", text)
+        line, col = _line_col(text, long.start()) if long else (1, 1)
+        raise _bad(path, "not valid TOML here: a number too long to read", line, col) from None
 
 
-def _table(doc: dict, path: str) -> Optional[dict]:
-    """The settings table: [tool.matc] of a pyproject.toml; the whole file of
-    any other (matc.toml, or whatever --config names), as ruff reads its own."""
+def _table(doc: dict, path: str):
+    """The settings table: [tool.matc] of a pyproject.toml (None when it has
+    none); the whole file of any other (matc.toml, or whatever --config
+    names), as ruff reads its own."""
     if os.path.basename(path) != "pyproject.toml":
         return doc
     tool = doc.get("tool")
     return tool.get("matc") if isinstance(tool, dict) else None
 
 
-def _where(text: str, key: str) -> tuple[int, int]:
-    """Line and column of ``key =`` in ``text`` (its first), else 1:1: the
-    TOML reader gives values, not places."""
-    m = re.search(r'^[ \t]*(["\']?)' + re.escape(key) + r'\1[ \t]*=', text, re.M)
-    if not m:
-        return 1, 1
-    return text.count("\n", 0, m.start()) + 1, m.start(1) - (text.rfind("\n", 0, m.start()) + 1) + 1
+# --------------------------------------------------------------------------- places in the file
+# The TOML reader gives values, not places: a key's place is found again in
+# the text, by the table it is in (so [tool.ruff]'s select is not [tool.matc]'s).
+
+_KEY_PART = r"""(?:[A-Za-z0-9_-]+|"(?:[^"\\\n]|\\.)*"|'[^'\n]*')"""
+_DOTTED = rf"{_KEY_PART}(?:[ \t]*\.[ \t]*{_KEY_PART})*"
+_HEADER = re.compile(rf"[ \t]*\[\[?[ \t]*({_DOTTED})[ \t]*\]")
+_ASSIGN = re.compile(rf"[ \t]*({_DOTTED})[ \t]*=[ \t]*")
+
+
+def _line_col(text: str, i: int) -> tuple[int, int]:
+    return text.count("\n", 0, i) + 1, i - (text.rfind("\n", 0, i) + 1) + 1
+
+
+def _key_parts(dotted: str) -> tuple[str, ...]:
+    """``a."b.c".d`` as ("a", "b.c", "d"), unquoted as TOML reads it."""
+    doc = _toml().loads(dotted + " = 0")
+    parts = []
+    while isinstance(doc, dict) and len(doc) == 1:
+        k, doc = next(iter(doc.items()))
+        parts.append(k)
+    return tuple(parts)
+
+
+def _inline(text: str, i: int, prefix: tuple, want: tuple):
+    """In the inline table opening at ``text[i]``: (key's, value's offset) of
+    ``want``, or None."""
+    depth, j = 0, i
+    while j < len(text):
+        c = text[j]
+        if c in "\"'":
+            close = text.find(c, j + 1)
+            j = len(text) if close < 0 else close + 1
+            continue
+        if c == "}" or c == "\n":
+            return None
+        if c in "{," and depth == 0:
+            m = _ASSIGN.match(text, j + 1)
+            if m:
+                path = prefix + _key_parts(m.group(1))
+                if path == want:
+                    return m.start(1), m.end()
+                if want[:len(path)] == path and text.startswith("{", m.end()):
+                    found = _inline(text, m.end(), path, want)
+                    if found:
+                        return found
+                j = m.end()
+                continue
+        if c == "[":
+            depth += 1
+        elif c == "]":
+            depth -= 1
+        j += 1
+    return None
+
+
+def _place(text: str, want: tuple) -> Optional[tuple[int, int]]:
+    """(offset of the key, offset of its value) of the key path ``want``
+    (("tool", "matc", "fail-on")), in a [table], dotted or inline; None when
+    not found."""
+    table: tuple = ()
+    pos = 0
+    for line in text.split("\n"):
+        h = _HEADER.match(line)
+        if h:
+            table = _key_parts(h.group(1))
+        else:
+            m = _ASSIGN.match(line)
+            if m:
+                path = table + _key_parts(m.group(1))
+                if path == want:
+                    return pos + m.start(1), pos + m.end()
+                if want[:len(path)] == path and line.startswith("{", m.end()):
+                    found = _inline(line, m.end(), path, want)
+                    if found:
+                        return pos + found[0], pos + found[1]
+        pos += len(line) + 1
+    return None
 
 
 def load_config(path: str) -> Settings:
@@ -241,39 +344,45 @@ def load_config(path: str) -> Settings:
     except OSError as e:
         raise MatcError([diag("E902", f"cannot read configuration {path}: {e.strerror or e}")]) from None
     table = _table(_parse(path, data), path)
+    text = data.decode("utf-8")
+    prefix = ("tool", "matc") if os.path.basename(path) == "pyproject.toml" else ()
     if table is None:
         raise _bad(path, "this pyproject.toml has no [tool.matc] table")
-    text = data.decode("utf-8")
+    if not isinstance(table, dict):
+        got = _place(text, prefix)
+        raise _bad(path, "'tool.matc' must be a table of settings", *(_line_col(text, got[1]) if got else (1, 1)))
     root = os.path.dirname(os.path.abspath(path))
 
-    def bad(key: str, message: str) -> MatcError:
-        return _bad(path, message, *_where(text, key))
+    def bad(keys, message: str, at_value: bool = True) -> MatcError:
+        """E902 at the value of ``keys`` (a key, or a key path below the
+        table), or at the key itself."""
+        got = _place(text, prefix + ((keys,) if isinstance(keys, str) else tuple(keys)))
+        return _bad(path, message, *(_line_col(text, got[at_value]) if got else (1, 1)))
 
     def strings(key: str) -> tuple[str, ...]:
-        v = table[key]
-        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
-            raise bad(key, f"'{key}' must be a list of strings")
-        return tuple(v)
+        return _strings(table[key], f"'{key}'", lambda m: bad(key, m))
 
-    def selectors(key: str, v) -> tuple[str, ...]:
+    def selectors(where, v) -> tuple[str, ...]:
         for s in v:
             problem = selector_problem(s)
             if problem:
-                raise bad(key, f"in '{key}': {problem}")
+                name = where if isinstance(where, str) else where[-1]
+                raise bad(where, f"in '{name}': {problem}")
         return tuple(v)
 
     got: dict = {}
     for key in table:
         if key not in _KEYS and key not in _OTHER_COMMANDS:
-            raise bad(key, f"unknown key '{key}' (known: {', '.join(_KEYS + _OTHER_COMMANDS)})")
+            raise bad(key, f"unknown key '{key}' (known: {', '.join(_KEYS + _OTHER_COMMANDS)})", at_value=False)
     if "select" in table:
         got["select"] = selectors("select", strings("select"))
     if "ignore" in table:
         got["ignore"] = selectors("ignore", strings("ignore"))
     if "fail-on" in table:
-        if table["fail-on"] not in FAIL_ON:
-            raise bad("fail-on", f"'fail-on' must be one of {', '.join(FAIL_ON)}")
-        got["fail_on"] = table["fail-on"]
+        v = table["fail-on"]
+        if not isinstance(v, str) or v not in FAIL_ON:
+            raise bad("fail-on", f"'fail-on' must be one of {', '.join(FAIL_ON)}, not {_kind(v)}")
+        got["fail_on"] = v
     for key in ("exclude", "extend-exclude"):
         if key in table:
             got[key.replace("-", "_")] = strings(key)
@@ -287,14 +396,38 @@ def load_config(path: str) -> Settings:
     if "per-file-ignores" in table:
         pfi = table["per-file-ignores"]
         if not isinstance(pfi, dict):
-            raise bad("per-file-ignores", "'per-file-ignores' must be a table of glob = [codes]")
+            raise bad("per-file-ignores", f"'per-file-ignores' must be a table of glob = [codes], not {_kind(pfi)}")
         entries = []
         for glob, codes in pfi.items():
-            if not isinstance(codes, list) or not all(isinstance(x, str) for x in codes):
-                raise bad(glob, f"per-file-ignores '{glob}' must be a list of strings")
-            entries.append((glob, selectors(glob, codes)))
+            where = ("per-file-ignores", glob)
+            codes = _strings(codes, f"per-file-ignores '{glob}'", lambda m, w=where: bad(w, m))
+            entries.append((glob, selectors(where, codes)))
         got["per_file_ignores"] = tuple(entries)
     return Settings(source=path, root=root, **got)
+
+
+def _strings(v, name: str, bad) -> tuple[str, ...]:
+    if not isinstance(v, list):
+        raise bad(f"{name} must be a list of strings, not {_kind(v)}")
+    odd = next((x for x in v if not isinstance(x, str)), None)
+    if odd is not None:
+        raise bad(f"{name} must be a list of strings, not one holding {_kind(odd)}")
+    return tuple(v)
+
+
+def _kind(v) -> str:
+    """A TOML value as a message names it."""
+    if isinstance(v, str):
+        return repr(v) if len(v) <= 40 else "a long string"
+    if isinstance(v, bool):
+        return "a boolean"
+    if isinstance(v, (int, float)):
+        return "a number"
+    if isinstance(v, list):
+        return "an array"
+    if isinstance(v, dict):
+        return "a table"
+    return "a date or time"
 
 
 @dataclass(frozen=True)
