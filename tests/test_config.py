@@ -227,15 +227,21 @@ def test_a_type_error_in_the_configuration_exits_2_without_a_traceback(tmp_path)
 def test_a_file_1100_directories_deep_finds_its_configuration(tmp_path):
     write(tmp_path / "matc.toml", 'ignore = ["W401"]\n')
     deep = tmp_path
-    for _ in range(1100):           # os.makedirs recurses as deep as the tree
-        deep = deep / "d"
-        deep.mkdir()
-    f = write(deep / "a.mat", WARNED)
-    assert codes(api.lint(str(f))) == ["W402"]
-    configs = Configs(Overrides())
-    s = configs.for_path(str(deep / "a.mat"))
-    assert s.source == str(tmp_path / "matc.toml") and s.ignore == ("W401",)
-    assert configs.for_dir(str(deep.parent)) is s       # every directory on the way remembered
+    try:
+        for _ in range(1100):           # os.makedirs recurses as deep as the tree
+            deep = deep / "d"
+            deep.mkdir()
+        f = write(deep / "a.mat", WARNED)
+        assert codes(api.lint(str(f))) == ["W402"]
+        configs = Configs(Overrides())
+        s = configs.for_path(str(f))
+        assert s.source == str(tmp_path / "matc.toml") and s.ignore == ("W401",)
+        assert configs.for_dir(str(deep.parent)) is s       # every directory on the way remembered
+    finally:                            # shutil.rmtree (pytest's clean-up) recurses too
+        (deep / "a.mat").unlink(missing_ok=True)
+        while deep != tmp_path:
+            deep.rmdir()
+            deep = deep.parent
 
 
 def test_a_broken_configuration_exits_2_with_file_line_col(tmp_path):
