@@ -139,6 +139,16 @@ class Note:
 
 
 @dataclass(frozen=True)
+class Replacement:
+    """The edit a "did you mean" finding asks for: the text at ``span``
+    (exactly the misspelt word, nothing around it) becomes ``text``.  What
+    lint --fix and the language server's code actions apply: a fix never
+    reads its target out of the message."""
+    span: Span
+    text: str
+
+
+@dataclass(frozen=True)
 class Diagnostic:
     """One finding: a code, a message and where (formatted only at the edge)."""
     code: str
@@ -147,6 +157,7 @@ class Diagnostic:
     notes: tuple[Note, ...] = ()
     severity: Optional[Severity] = None   # None: the code's default
     exit_override: Optional[str] = None   # None: the code's exit class
+    replacement: Optional[Replacement] = None     # the fix a suggestion carries
 
     @property
     def level(self) -> Severity:
@@ -169,9 +180,10 @@ class Diagnostic:
         return (s.file, s.line, s.col, self.code, self.message) if s else ("", 0, 0, self.code, self.message)
 
 
-def diag(code: str, message: str, span: Optional[Span] = None, notes=()) -> Diagnostic:
+def diag(code: str, message: str, span: Optional[Span] = None, notes=(),
+         replacement: Optional[Replacement] = None) -> Diagnostic:
     assert code in CODES, code
-    return Diagnostic(code, message, span, tuple(notes))
+    return Diagnostic(code, message, span, tuple(notes), replacement=replacement)
 
 
 class MatcError(Exception):

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 from matc.ir import fragments as ir
-from matc.diagnostics import Note, diag
+from matc.diagnostics import Note, Replacement, diag
 from matc.ir.fragments import Span
 from matc.ir.graph import dependencies_first
 from matc.passes.cycles import cycle_diagnostic
@@ -109,6 +109,9 @@ class MaterialLowering:
         self.scope = scope
         self.diags = diags
         self.main = Builder(on_full=self.too_many)
+        #: Material.field_spans: where a string field's literal is (a layer name,
+        #: an output label), so a finding about it carries that word's fix.
+        self.field_spans: dict[tuple[int, str], Span] = {}
         self.too_big = False
         self.bindings: dict[str, A.Binding] = {}
         self.placeholder: dict[str, int] = {}
@@ -163,7 +166,7 @@ class MaterialLowering:
                          for n, b in self.bindings.items()
                          if self.root_of(n) is not None and not _is_placeholder(b.expr))
         return ir.Material(self.decl.name, frags, self.decl.span, bindings, ids_written=False,
-                           failed=self.failed(frags))
+                           failed=self.failed(frags), field_spans=self.field_spans)
 
     def approximate(self, frags: dict) -> dict:
         """The placeholders of calls that lower to ramps, resolved now that
@@ -257,11 +260,11 @@ class MaterialLowering:
         return frozenset(self.stand_ins | {i for i in frags if i not in live} | (named - {None}))
 
     # ------------------------------------------------------------------ errors
-    def error(self, code, message, span, notes=()):
-        self.diags.append(diag(code, message, span, notes))
+    def error(self, code, message, span, notes=(), replacement=None):
+        self.diags.append(diag(code, message, span, notes, replacement))
 
-    def fail(self, code, message, span, notes=()):
-        self.error(code, message, span, notes)
+    def fail(self, code, message, span, notes=(), replacement=None):
+        self.error(code, message, span, notes, replacement)
         raise _Fail()
 
     def recovers(self, env: Env) -> bool:
@@ -301,7 +304,8 @@ class MaterialLowering:
                 if self.too_big:
                     raise
                 links[p.name] = self.stand_in(e.span, first)
-        self.main.add(ir.Output(out.label, links["front"], links["back"], span=out.span))
+        i = self.main.add(ir.Output(out.label, links["front"], links["back"], span=out.span))
+        self.field_spans[(i, "label")] = out.label_span
 
     def lower_binding(self, name: str):
         b = self.bindings[name]
@@ -453,11 +457,11 @@ class MaterialLowering:
     def undefined(self, e: A.Name, env: Env):
         known = list(env.params or {}) if env.params is not None else list(self.bindings)
         known += list(CONSTANT_NAMES)
-        hint = _did_you_mean(e.id, known)
+        hint, fix = _suggest(e.id, known, e.span)
         where = "in this function" if env.params is not None else f"in material '{self.decl.name}'"
         words = [w for k, ws in ENUM_WORDS.items() for w in ws]
         extra = " (enumeration words such as this are only allowed as arguments)" if e.id in words else ""
-        self.fail("E104", f"'{e.id}' is not defined {where}{extra}{hint}", e.span)
+        self.fail("E104", f"'{e.id}' is not defined {where}{extra}{hint}", e.span, replacement=fix)
 
     # ------------------------------------------------------------------ calls
     def lower_call(self, e: A.Call, env: Env, bld: Builder):
@@ -466,8 +470,8 @@ class MaterialLowering:
             return (yield from self.expand(fn, e, env, bld))
         b = BUILTINS.get(e.func)
         if b is None:
-            hint = _did_you_mean(e.func, list(BUILTINS) + list(self.scope.fns))
-            self.fail("E106", f"'{e.func}' is neither a fragment nor a function{hint}", e.func_span)
+            hint, fix = _suggest(e.func, list(BUILTINS) + list(self.scope.fns), e.func_span)
+            self.fail("E106", f"'{e.func}' is neither a fragment nor a function{hint}", e.func_span, replacement=fix)
         recover = self.recovers(env)
         ok = True
         if e.block is not None and not b.block:
@@ -494,7 +498,11 @@ class MaterialLowering:
                 raise _Fail()
             ok = False
         if ok:
-            return self.build(e.func, v, points, e.span, bld)
+            i = self.build(e.func, v, points, e.span, bld)
+            if bld is self.main:
+                self.field_spans.update(((i, p.name), args[p.name].span) for p in b.params
+                                        if p.kind == "str" and isinstance(args.get(p.name), A.String))
+            return i
         if bld.scratch or not recover:
             raise _Fail()
         # The call is made with neutral values for what failed, so that the
@@ -685,11 +693,11 @@ class MaterialLowering:
         out: dict = {}
         ok = True
 
-        def bad(message, where):
+        def bad(message, where, fix=None):
             nonlocal ok
             if not recover:
-                self.fail("E107", message, where)
-            self.error("E107", message, where)
+                self.fail("E107", message, where, replacement=fix)
+            self.error("E107", message, where, replacement=fix)
             ok = False
 
         positional = True
@@ -707,8 +715,8 @@ class MaterialLowering:
                 positional = False
                 p = by_name.get(a.keyword)
                 if p is None:
-                    hint = _did_you_mean(a.keyword, list(by_name))
-                    bad(f"{what} has no parameter '{a.keyword}'{hint}", a.keyword_span or a.span)
+                    hint, fix = _suggest(a.keyword, list(by_name), a.keyword_span)
+                    bad(f"{what} has no parameter '{a.keyword}'{hint}", a.keyword_span or a.span, fix)
                     continue
             if p.name in out:
                 bad(f"{what} got '{p.name}' twice", a.span)
@@ -779,8 +787,8 @@ class MaterialLowering:
             words = ENUM_WORDS[k[5:]]
             w = _word(e)
             if w not in words:
-                hint = _did_you_mean(w or "", list(words))
-                self.fail("E111", f"{what} must be one of {', '.join(words)}{hint}", e.span)
+                hint, fix = _suggest(w or "", list(words), _unparen(e).span if w is not None else None)
+                self.fail("E111", f"{what} must be one of {', '.join(words)}{hint}", e.span, replacement=fix)
             return words[w]
         if k == "list16":
             e = _unparen(e)
@@ -908,6 +916,16 @@ def _word(e) -> Optional[str]:
     return e.id if isinstance(e, A.Name) else None
 
 
-def _did_you_mean(word: str, candidates) -> str:
+def _closest(word: str, candidates) -> Optional[str]:
     close = difflib.get_close_matches(word, sorted(set(candidates)), n=1, cutoff=0.7)
-    return f"; did you mean '{close[0]}'?" if close else ""
+    return close[0] if close else None
+
+
+def _suggest(word: str, candidates, span: Optional[Span]) -> tuple[str, Optional[Replacement]]:
+    """A "did you mean" for the misspelt ``word`` written exactly at ``span``:
+    the message's hint, and the fix replacing that word (None without a
+    guess, or without the word's own span)."""
+    guess = _closest(word, candidates)
+    if guess is None:
+        return "", None
+    return f"; did you mean '{guess}'?", Replacement(span, guess) if span is not None else None

@@ -7,9 +7,11 @@ never raises, it just has less to say about them.
 """
 from __future__ import annotations
 
-from matc.diagnostics import Diagnostic, Note, diag
-from matc.ir.fragments import (OUTPUT_LABELS, Alternative, Blender, BlendType, Color, Geometry, Material, Texture,
-                               is_id, links)
+from typing import Optional
+
+from matc.diagnostics import Diagnostic, Note, Replacement, diag
+from matc.ir.fragments import (OUTPUT_LABELS, Alternative, Blender, BlendType, Color, Geometry, Material, Span,
+                               Texture, is_id, links)
 from matc.ir.printer import describe
 from matc.ir.graph import live, reachable, successors, topological_order
 from matc.passes.merge import equivalence_classes
@@ -131,8 +133,19 @@ def _layer_typos(fid, frag, material: Material) -> list[Diagnostic]:
         if guess is not None:
             out.append(diag("W402", f"{describe(fid, frag, material.ids_written)}: field '{field}' names layer '{name}'; did you "
                                     f"mean '{guess}'? (layer names must match exactly)",
-                            material.field_spans.get((fid, field), frag.span)))
+                            material.field_spans.get((fid, field), frag.span),
+                            replacement=_string_fix(material, fid, field, guess)))
     return out
+
+
+def _string_fix(material: Material, fid: int, field: str, guess: str) -> Optional[Replacement]:
+    """The fix of a misspelt string field written in source: the letters
+    inside its literal's quotes become ``guess`` (None for what the source
+    did not write as one literal on one line, and for JSON, bytes and VML)."""
+    sp = material.field_spans.get((fid, field)) if not material.ids_written else None
+    if sp is None or sp.line != sp.end_line or sp.end_col - sp.col < 2:
+        return None
+    return Replacement(Span(sp.file, sp.line, sp.col + 1, sp.end_line, sp.end_col - 1), guess)
 
 
 def _scene_needs(material: Material) -> dict[int, bool]:
@@ -205,8 +218,10 @@ def _outputs(material: Material) -> list[Diagnostic]:
         if isinstance(label, str) and label not in OUTPUT_LABELS:
             guess = closest_name(label, OUTPUT_LABELS, 2)
             hint = f"; did you mean '{guess}'?" if guess else ""
+            at = material.field_spans.get((fid, "label")) if not material.ids_written else None
             out.append(diag("W405", f"output label '{label}' is not one of {', '.join(OUTPUT_LABELS)}, "
-                                    f"so renderers may ignore it{hint}", f.span))
+                                    f"so renderers may ignore it{hint}", f.span,
+                            replacement=Replacement(at, guess) if guess and at else None))
         if f.front is None and f.back is None:
             out.append(diag("W406", f"the '{label}' output has neither front nor back linked, so surfaces "
                                     f"using it are invisible", f.span))

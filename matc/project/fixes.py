@@ -3,11 +3,11 @@
 Two kinds of finding carry a fix:
 
 * a "did you mean 'x'?" (E104 names, E106 functions, E107 keywords, E111 enum
-  values, W402 layer names, W405 output labels): the misspelt word inside the
-  diagnostic's span is replaced by the suggestion.  The suggestion is read
-  from the message, which is where the front end and lint put it; the word
-  replaced is the one the message quotes (or the span's only word), so a fix
-  never guesses at anything the message does not say.
+  values, W402 layer names, W405 output labels): the diagnostic carries its
+  fix (matc.diagnostics.Replacement: the exact span of the misspelt word,
+  and the word that replaces it), made where the word was read.  Nothing is
+  read out of the message, so a fix never replaces another word that the
+  message, or the span around it, happens to hold.
 * W401, an unused binding: the binding is removed (with its line when it has
   the line to itself, a comment after it included).  An unused binding
   makes no fragment any output uses, so the compiled graph is unchanged.
@@ -25,11 +25,6 @@ from typing import Callable, Optional
 from matc.diagnostics import Diagnostic
 from matc.frontend import ast as A
 
-_SUGGESTION = re.compile(r"did you mean '([^']*)'\?")
-_QUOTED = re.compile(r"'([^']*)'")
-# Words and string literals of a span's text (comments skipped, so a word in
-# a comment is never the one replaced).
-_WORDS = re.compile(r'"((?:[^"\\\n]|\\.)*)"|([A-Za-z_][A-Za-z0-9_]*)|#[^\n]*')
 _COMMENT = re.compile(r"#(?![0-9a-fA-F]{6}(?![0-9a-zA-Z_]))")
 #: Rounds of fixing before fix_source gives up (each round can only remove text
 #: or replace a word, so this is never reached on real files).
@@ -83,25 +78,14 @@ def _bindings(module: Optional[A.Module]):
 
 
 def _rename_fix(d: Diagnostic, text: str, starts: list[int]) -> Optional[Fix]:
-    found = _SUGGESTION.search(d.message)
-    if found is None or d.span is None:
+    r = d.replacement
+    if r is None or r.span.file != d.span.file:
         return None
-    new = found.group(1)
-    quoted = {q for q in _QUOTED.findall(d.message[:found.start()]) if q != new}
-    a = offset(starts, text, d.span.line, d.span.col)
-    b = offset(starts, text, d.span.end_line, d.span.end_col)
-    words = []
-    for w in _WORDS.finditer(text, a, b):
-        if w.group(1) is not None:
-            words.append((w.group(1), w.start(1), w.end(1)))
-        elif w.group(2) is not None:
-            words.append((w.group(2), w.start(2), w.end(2)))
-    target = next((w for w in words if w[0] in quoted), None)
-    if target is None and len(words) == 1 and words[0][0] != new:
-        target = words[0]
-    if target is None:
+    a = offset(starts, text, r.span.line, r.span.col)
+    b = offset(starts, text, r.span.end_line, r.span.end_col)
+    if a >= b or text[a:b] == r.text:
         return None
-    return Fix(f"Replace '{target[0]}' with '{new}'", d, (Edit(target[1], target[2], new),))
+    return Fix(f"Replace '{text[a:b]}' with '{r.text}'", d, (Edit(a, b, r.text),))
 
 
 def _removal_fix(d: Diagnostic, text: str, starts: list[int], module) -> Optional[Fix]:
