@@ -46,12 +46,14 @@ def encode_text(text: str) -> bytes:
     return text.encode("utf-8", "backslashreplace")
 
 
-def write_file(path: str, data: bytes | str, *, in_place: bool = False) -> None:
+def write_file(path: str, data: bytes | str, *, in_place: bool = False, unchanged: bytes | None = None) -> None:
     """To the file ``path`` (never standard output), atomically; ``in_place``:
     rewrite an input (matc fmt), keeping its mode, owner and group, and a
-    symlink a symlink.  E900 as write_output."""
+    symlink a symlink; ``unchanged``: the SHA-256 of what was read from it,
+    which it must still hold (else E900, nothing written).  E900 as write_output."""
     from matc.system.atomic import write_atomic
-    write_atomic(path, encode_text(data) if isinstance(data, str) else data, in_place=in_place)
+    write_atomic(path, encode_text(data) if isinstance(data, str) else data, in_place=in_place,
+                 unchanged=unchanged)
 
 
 def write_output(out: str | None, data: bytes | str, binary: bool = False) -> None:

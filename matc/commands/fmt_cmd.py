@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import difflib
+import hashlib
 import sys
 
 import click
@@ -68,7 +69,8 @@ def command(files, check, show_diff, color):
             click.echo(f"would reformat {display_path(name)}")
         else:
             try:
-                write_file(path, new, in_place=True)     # only a regular file is rewritten
+                # only a regular file is rewritten, and only while it holds what was formatted
+                write_file(path, new, in_place=True, unchanged=hashlib.sha256(res.original.encode("utf-8")).digest())
             except MatcError as e:      # E900: not a regular file, or it cannot be written
                 show(list(e.diagnostics), color)
                 diags += e.diagnostics

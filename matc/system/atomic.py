@@ -345,14 +345,30 @@ def _open_through(path: Path, st: os.stat_result):
 # --------------------------------------------------------------------------- writing
 
 
+def _check_unchanged(path, target: Path, digest: bytes) -> None:
+    """Refuse (E900) to replace ``target`` unless it still holds what was
+    read from it (``digest``: its SHA-256 then): a rewrite in place (lint
+    --fix, fmt) must not lose what an editor saved while matc was working."""
+    import hashlib
+    try:
+        now = hashlib.sha256(target.read_bytes()).digest()
+    except OSError as e:
+        raise write_error(path, _reason(e)) from None
+    if now != digest:
+        raise MatcError([diag("E900", f"{display_path(path)} changed while matc was working on it; it is left as "
+                                      "it was saved (run again to work on the new content)")])
+
+
 @contextlib.contextmanager
-def atomic_path(path, suffix: str = "", *, in_place: bool = False):
+def atomic_path(path, suffix: str = "", *, in_place: bool = False, unchanged: Optional[bytes] = None):
     """Yields a path to write the whole output to (for libraries that take a
     file name); when the body returns, that is what ``path`` holds.  For a
     regular target it is a temporary file beside it, renamed over it; for a
     device or FIFO one in the system's temporary directory, copied to it.
     ``suffix`` (default: the target's) ends the temporary name so a library
-    can tell the format.  ``in_place``: see :func:`_target`."""
+    can tell the format.  ``in_place``: see :func:`_target`; ``unchanged``:
+    the SHA-256 of what was read from ``path``, which it must still hold
+    just before the rename (else E900 and nothing is written)."""
     with signals_raise():
         kind, target, st = _target(path, in_place)
         if kind == "file":
@@ -368,6 +384,8 @@ def atomic_path(path, suffix: str = "", *, in_place: bool = False):
             yield tmp
             if kind == "file":
                 _take_over(tmp, st)
+                if unchanged is not None:
+                    _check_unchanged(path, target, unchanged)
                 os.replace(tmp, target)
             else:
                 import shutil
@@ -391,9 +409,10 @@ def _write_all(f, data: bytes) -> None:
     f.flush()
 
 
-def write_atomic(path, data: bytes, *, in_place: bool = False) -> None:
+def write_atomic(path, data: bytes, *, in_place: bool = False, unchanged: Optional[bytes] = None) -> None:
     """``data`` to ``path``: atomically for a regular file (fsync'ed before the
-    rename), straight through for a device or FIFO."""
+    rename), straight through for a device or FIFO.  ``unchanged``: see
+    :func:`atomic_path`."""
     with signals_raise():
         kind, target, st = _target(path, in_place)
         if kind == "through":
@@ -405,7 +424,7 @@ def write_atomic(path, data: bytes, *, in_place: bool = False) -> None:
             except OSError as e:
                 raise write_error(path, _reason(e)) from e
             return
-        with atomic_path(path, in_place=in_place) as tmp:
+        with atomic_path(path, in_place=in_place, unchanged=unchanged) as tmp:
             with open(tmp, "wb") as f:
                 _write_all(f, data)
                 os.fsync(f.fileno())
