@@ -155,7 +155,7 @@ class Linted(Outcome):
 def lint(sources, *, input_format: Optional[str] = None, scene=None, select: Optional[Sequence[str]] = None,
          ignore: Sequence[str] = (), fail_on: Optional[str] = None, exclude: Sequence[str] = (),
          config: Optional[str] = None, isolated: bool = False, cache: bool = False,
-         approx_error: Optional[float] = None) -> Linted:
+         approx_error: Optional[float] = None, overrides=None) -> Linted:
     """Every diagnostic for ``sources`` (a directory: the files below it):
     errors, then what is legal but suspicious (after ``scene``, a scene
     file, as for compile), less what inline suppressions and each file's
@@ -163,10 +163,12 @@ def lint(sources, *, input_format: Optional[str] = None, scene=None, select: Opt
     matc lint's options of the same names (``isolated``: read no
     configuration file; ``cache``: keep findings in the user's cache directory, as the
     command does unless --no-cache; ``approx_error``: the target error of
-    built-ins lowered to ramps, over the configuration's)."""
+    built-ins lowered to ramps, over the configuration's).  ``overrides``
+    (a matc.project.config.Overrides) gives them all at once instead."""
     from matc.project.config import Overrides
-    overrides = Overrides(config=config, isolated=isolated, select=tuple(select) if select is not None else None,
-                          ignore=tuple(ignore), fail_on=fail_on, exclude=tuple(exclude), approx_error=approx_error)
+    if overrides is None:
+        overrides = Overrides(config=config, isolated=isolated, select=tuple(select) if select is not None else None,
+                              ignore=tuple(ignore), fail_on=fail_on, exclude=tuple(exclude), approx_error=approx_error)
     try:
         res = lint_inputs(_sources(sources), kind=input_format, scene=scene, overrides=overrides, cache=cache)
     except MatcError as e:          # a broken configuration file (E902)

@@ -96,3 +96,103 @@ def test_cli_fix_reports_what_is_left(tmp_path):
     r = run("lint", "--fix", str(f))
     assert r.returncode == 1 and "[E104]" in r.stdout
     assert f.read_text() == "material m {\n    output color(front: zzzzzz)\n}\n"
+
+
+def test_a_fix_replaces_exactly_the_word_it_is_about():
+    # the message quotes the fragment ('uv') and the layer ('map_vv'): only the layer is replaced
+    text = 'material m {\n    uv = geometry("uv", "map_vv", "")\n    output color(front: uv)\n}\n'
+    new, made = fix_source(text, "g.mat", lint_of("g.mat"))
+    assert new == 'material m {\n    uv = geometry("uv", "map_v", "")\n    output color(front: uv)\n}\n'
+    assert [f.title for f in made] == ["Replace 'map_vv' with 'map_v'"]
+
+
+def test_every_suggestion_carries_the_span_of_its_word():
+    diags = lint_of("m.mat")(BROKEN)
+    lines = BROKEN.split("\n")
+    got = set()
+    for d in diags:
+        if d.replacement is not None:
+            r = d.replacement.span
+            assert r.line == r.end_line
+            got.add((d.code, lines[r.line - 1][r.col - 1:r.end_col - 1], d.replacement.text))
+    assert got == {("E111", "perlni", "perlin"), ("E111", "direct_and_ambeint", "direct_and_ambient"),
+                   ("E107", "falof", "falloff"), ("W405", "colr", "color"), ("E104", "tnt", "tint")}
+
+
+def test_fix_refuses_to_overwrite_an_edit_saved_while_it_ran(tmp_path, monkeypatch):
+    import matc.commands.lint_fix as lint_fix
+    f = tmp_path / "big.mat"
+    f.write_text(BROKEN)
+    real = lint_fix.fix_source
+
+    def saved_meanwhile(text, path, lint):
+        with open(f, "a", encoding="utf-8") as out:      # an editor saves between the read and the write
+            out.write("# added while fixing\n")
+        return real(text, path, lint)
+
+    monkeypatch.setattr(lint_fix, "fix_source", saved_meanwhile)
+    changed, trouble = lint_fix.fix_files([str(f)], show_diff=False)
+    assert f.read_text() == BROKEN + "# added while fixing\n"
+    assert [d.code for d in trouble] == ["E900"] and "changed while matc was working on it" in trouble[0].message
+    assert matc.exit_status(trouble) == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["big.mat"]        # no temporary file left
+
+
+UNUSED = "material m {\n    x = 1\n    output color(front: view())\n}\n"
+DROPPED = "material m {\n    output color(front: view())\n}\n"
+
+
+def test_fix_and_diff_take_the_command_line(tmp_path):
+    f = tmp_path / "f.mat"
+    f.write_text(UNUSED)
+    r = run("lint", "--diff", "--ignore", "W401", str(f))
+    assert (r.returncode, r.stdout) == (0, ""), r.stdout + r.stderr
+    r = run("lint", "--fix", "--select", "W402", str(f))
+    assert r.returncode == 0 and f.read_text() == UNUSED
+    (tmp_path / "other.toml").write_text('ignore = ["W401"]\n')
+    r = run("lint", "--fix", "--config", str(tmp_path / "other.toml"), str(f))
+    assert r.returncode == 0 and f.read_text() == UNUSED
+
+
+def test_fix_and_diff_take_the_files_configuration_from_any_directory(tmp_path):
+    cf = tmp_path / "cf"
+    (tmp_path / "shared").mkdir()
+    (tmp_path / "shared" / "lib.mat").write_text("fn grey() = rgb(0.5, 0.5, 0.5)\n")
+    cf.mkdir()
+    (cf / "matc.toml").write_text('ignore = ["W401"]\nimport-path = ["../shared"]\n')
+    f = cf / "f.mat"
+    # Without lib.mat found through import-path, 'grey' is an error and no unused binding would go.
+    f.write_text('import "lib.mat"\n\nmaterial m {\n    x = 1\n    y = 2\n    output color(front: grey() * y)\n}\n')
+    outs = {run("lint", "--diff", str(f), cwd=cwd).stdout for cwd in (cf, tmp_path, ROOT)}
+    assert outs == {""}
+    (cf / "matc.toml").write_text('import-path = ["../shared"]\n')
+    outs = {(r.returncode, r.stdout) for r in (run("lint", "--diff", str(f), cwd=cwd) for cwd in (cf, tmp_path, ROOT))}
+    assert len(outs) == 1 and "-    x = 1" in next(iter(outs))[1]
+
+
+def test_fix_and_diff_walk_directories_and_take_any_case_of_mat(tmp_path):
+    (tmp_path / "sub").mkdir()
+    for name in ("a.mat", "sub/B.MAT"):
+        (tmp_path / name).write_text(UNUSED)
+    (tmp_path / "data.json").write_text("{}\n")
+    r = run("lint", "--diff", str(tmp_path))
+    assert r.returncode == 1 and "B.MAT (fixed)" in r.stdout and "a.mat (fixed)" in r.stdout
+    r = run("lint", "--fix", str(tmp_path))
+    assert [(tmp_path / n).read_text() for n in ("a.mat", "sub/B.MAT")] == [DROPPED, DROPPED], r.stderr
+    assert (tmp_path / "data.json").read_text() == "{}\n"
+
+
+def test_fixing_files_that_import_each_other_is_done_in_one_run(tmp_path):
+    # a's unused binding waits while a's lint sees b's misspelt noise type (an error); fixed as
+    # one set, a is linted with b as fixed, so a second run has nothing left to do.
+    a, b = tmp_path / "a.mat", tmp_path / "b.mat"
+    a.write_text('import "b.mat"\n\nfn shade(c) = c * 2\n\nmaterial a {\n    unused = rgb(1, 0, 0)\n'
+                 '    output color(front: tint(view()))\n}\n')
+    b.write_text('import "a.mat"\n\nfn tint(c) = c * noise(perlni, c)\n\nmaterial b {\n    k = 1\n'
+                 '    output color(front: tint(shade(view())))\n}\n')
+    diff = run("lint", "--diff", str(a), str(b))
+    assert diff.returncode == 1 and "-    unused = rgb(1, 0, 0)" in diff.stdout
+    run("lint", "--fix", str(a), str(b))
+    assert "unused" not in a.read_text() and "perlin," in b.read_text() and "k = 1" not in b.read_text()
+    again = run("lint", "--diff", str(a), str(b))
+    assert (again.returncode, again.stdout) == (0, ""), again.stdout

@@ -8,6 +8,7 @@ import click
 from matc import api
 from matc.diagnostics import Severity, exit_status
 from matc.display import display_path
+from matc.project.config import Overrides
 from matc.report import FORMATS
 from matc.commands.common import guard_outputs, show, use_color, write_output
 from matc.commands.options import INPUT_KINDS, approx_error_option, color_option, input_kind
@@ -93,15 +94,18 @@ def command(files, fmt, fail_on, select, ignore, exclude, config_file, isolated,
     if config_file and isolated:
         raise click.UsageError("--config and --isolated contradict each other")
     guard_outputs([out], [*files, scene])
+    # One set of settings for the fixes and the report: each file's own configuration, then these flags.
+    overrides = Overrides(config=config_file, isolated=isolated, select=select, ignore=ignore or (),
+                          fail_on=fail_on, exclude=tuple(exclude), approx_error=approx_error)
     if fix or fix_diff:
         from matc.commands.lint_fix import fix_files
-        changed, trouble = fix_files(files, show_diff=fix_diff, input_format=input_kind(input_format))
+        changed, trouble = fix_files(files, show_diff=fix_diff, input_format=input_kind(input_format),
+                                     overrides=overrides)
         show(trouble, color)
         if fix_diff or trouble:
             raise SystemExit(exit_status(trouble, findings=changed))
-    res = api.lint(files, input_format=input_kind(input_format), scene=scene, select=select, ignore=ignore or (),
-                   fail_on=fail_on, exclude=exclude, config=config_file, isolated=isolated, cache=not no_cache,
-                   approx_error=approx_error)
+    res = api.lint(files, input_format=input_kind(input_format), scene=scene, overrides=overrides,
+                   cache=not no_cache)
     diags = res.diagnostics
     if statistics:
         text = _statistics(diags)
@@ -110,7 +114,7 @@ def command(files, fmt, fail_on, select, ignore, exclude, config_file, isolated,
     else:
         text = FORMATS[fmt](diags)
     write_output(out, text)
-    if res.files == 0:
+    if res.files == 0 and not any(d.code == "E902" for d in diags):     # not when the configuration stopped it
         click.echo("matc lint: warning: no .mat, .vml, .json or .bin file found in "
                    + ", ".join(display_path(f) for f in files), err=True)
     if fmt == "text":

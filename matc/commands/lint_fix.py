@@ -1,36 +1,80 @@
-"""matc lint --fix / --diff: apply the fixes diagnostics carry (matc.project.fixes)."""
+"""matc lint --fix / --diff: apply the fixes diagnostics carry (matc.project.fixes).
+
+The files fixed are those lint reads as matc source: the FILEs and what a
+directory FILE holds (walked as lint walks it), read as lint reads them
+(``--input-format``, else by extension and content, so ``A.MAT`` too).  Each
+is linted with its own settings, the command line's over its configuration
+(matc.project.config.Configs), exactly as the report that follows.
+"""
 from __future__ import annotations
 
 import difflib
+import hashlib
 import sys
 
 import click
 
-from matc import api
 from matc.diagnostics import MatcError
 from matc.display import display_path
+from matc.project.config import Configs, Overrides
 from matc.project.fixes import fix_source
-from matc.system.inputs import Source, read_text
+from matc.system.inputs import ReadError, Source, decode_text, read_source, sniff
 
 
-def _lint_text(path: str, input_format):
-    return lambda text: api.lint(Source(text, path), input_format=input_format).diagnostics
+def _lint_text(path: str, input_format, overrides: Overrides):
+    from matc.compiler import lint_inputs
+    return lambda text: lint_inputs([Source(text, path)], kind=input_format, overrides=overrides).diagnostics
 
 
-def fix_files(files, *, show_diff: bool, input_format=None) -> tuple[bool, list]:
+def fixable(paths, input_format=None):
+    """(path, its bytes) of each input that lint reads as matc source, and the
+    E112s of those that cannot be read; standard input and other kinds are
+    left out."""
+    from matc.diagnostics import diag
+    from matc.limits import MAX_TEXT_BYTES
+    out, trouble = [], []
+    for path in paths:
+        if not isinstance(path, str) or path == "-":
+            continue
+        try:
+            data = read_source(path, MAX_TEXT_BYTES)
+        except ReadError as e:
+            trouble.append(diag("E112", str(e)))
+            continue
+        if (input_format or sniff(path, data)) == "mat":
+            out.append((path, data))
+    return out, trouble
+
+
+def fix_files(files, *, show_diff: bool, input_format=None, overrides: Overrides = Overrides()) -> tuple[bool, list]:
     """Fix each source file in place (``show_diff``: print a unified diff
     instead and change nothing).  Returns whether anything changed (or would)
-    and the diagnostics of what could not be read or written; standard input
-    and non-source inputs are left alone."""
-    changed, trouble = False, []
-    for path in files:
-        if path == "-" or not str(path).endswith(".mat"):
-            continue
-        text, errors = read_text(path)
+    and the diagnostics of what could not be read or written (a file changed
+    by someone else while it was being fixed is left as they saved it).
+
+    Files that import each other are fixed together: each is linted with the
+    others' fixed texts (loader.unsaved_texts), round after round until no
+    file changes, so that fixing again changes nothing."""
+    from matc.project.walk import expand_inputs
+    try:
+        configs = Configs(overrides)
+        paths, trouble = expand_inputs([str(f) if not isinstance(f, str) else f for f in files], configs)
+    except MatcError as e:          # a broken configuration (E902)
+        return False, list(e.diagnostics)
+    found, unreadable = fixable(paths, input_format)
+    trouble += unreadable
+    read: dict[str, bytes] = {}
+    texts: dict[str, str] = {}
+    for path, data in found:
+        text, errors = decode_text(data, path)
         if text is None:
             trouble += errors
-            continue
-        new, made = fix_source(text, path, _lint_text(path, input_format))
+        elif path not in texts:
+            read[path], texts[path] = data, text
+    made = _fix_together(texts, input_format, overrides, trouble)
+    changed = False
+    for path, data in read.items():
+        text, new = data.decode("utf-8"), texts[path]
         if new == text:
             continue
         changed = True
@@ -40,9 +84,39 @@ def fix_files(files, *, show_diff: bool, input_format=None) -> tuple[bool, list]
             continue
         from matc.commands.common import write_file
         try:
-            write_file(path, new, in_place=True)
+            write_file(path, new, in_place=True, unchanged=hashlib.sha256(data).digest())
         except MatcError as e:
             trouble += e.diagnostics
             continue
-        click.echo(f"fixed {len(made)} finding{'s' if len(made) != 1 else ''} in {display_path(path)}", err=True)
+        n = made[path]
+        click.echo(f"fixed {n} finding{'s' if n != 1 else ''} in {display_path(path)}", err=True)
     return changed, trouble
+
+
+def _fix_together(texts: dict[str, str], input_format, overrides: Overrides, trouble: list) -> dict[str, int]:
+    """Fix ``texts`` (path -> text) in place, as one set; returns how many
+    fixes each file took."""
+    import os
+    from matc.frontend.loader import unsaved_texts
+    from matc.project.fixes import MAX_ROUNDS
+    made = dict.fromkeys(texts, 0)
+    broken: set[str] = set()
+    for _ in range(MAX_ROUNDS):
+        again = False
+        with unsaved_texts({os.path.realpath(p): t for p, t in texts.items()}):
+            for path, text in texts.items():
+                if path in broken:
+                    continue
+                try:
+                    new, fixes = fix_source(text, path, _lint_text(path, input_format, overrides))
+                except MatcError as e:      # its configuration is broken: reported once, left alone
+                    trouble += e.diagnostics
+                    broken.add(path)
+                    continue
+                if new != text:
+                    texts[path] = new
+                    made[path] += len(fixes)
+                    again = True
+        if not again or len(texts) == 1:
+            break
+    return made

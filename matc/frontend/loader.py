@@ -15,6 +15,7 @@ refused (E103) before it is opened, so an import cannot read
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import stat
 from dataclasses import dataclass, field
@@ -175,7 +176,29 @@ def _collect_imports(module, path, key, scope, diags, graph: _Imports) -> list:
     return found
 
 
+#: Texts that stand for files not saved yet, by real path (see unsaved_texts).
+_UNSAVED: dict[str, str] = {}
+
+
+@contextlib.contextmanager
+def unsaved_texts(texts: dict[str, str]):
+    """While in this block an import of one of these files (real paths) reads
+    the text given instead of the disk: lint --fix / --diff lints a set of
+    files that import each other as they will be, not as they were.  (One
+    block at a time: the command line's, never a server's threads.)"""
+    old = dict(_UNSAVED)
+    _UNSAVED.clear()
+    _UNSAVED.update(texts)
+    try:
+        yield
+    finally:
+        _UNSAVED.clear()
+        _UNSAVED.update(old)
+
+
 def _read_import(real: str, name: str) -> tuple[Optional[str], list[Diagnostic]]:
+    if real in _UNSAVED:
+        return _UNSAVED[real], []
     try:
         data = read_file(real, MAX_TEXT_BYTES)
     except ReadError as e:
