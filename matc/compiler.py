@@ -102,10 +102,10 @@ def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None,
             return CompileResult(None, _sorted(list(e.diagnostics)), dumps)
         inp = read_input(p, kind, import_path=settings.import_path, approx_error=settings.approx_error,
                          range_context=_range_context(scene))
-        diags += inp.diagnostics
+        own = list(inp.diagnostics)        # this input's findings: shown as lint shows them
         imports.update(inp.imports)
         for m in _select(inp.materials, materials_wanted, inp.path, diags):
-            m = _apply_scene(m, scene, diags)
+            m = _apply_scene(m, scene, own)
 
             def dump(mat):
                 return format_material(mat, value_ranges(mat.fragments, context))
@@ -124,8 +124,11 @@ def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None,
                     shown[0] = mat
 
             m2, pd = run_pipeline(m, optimise=optimise, on_pass=on_pass)
-            diags += pd + lint_material(m, context)      # warnings, as lint reports them
+            own += pd + lint_material(m, context)      # warnings, as lint reports them
             out.append(m2)
+        from matc.report import source_of
+        diags += shown_by_settings(own, inp.path, source_of(inp.path) if inp.kind == "mat" else None,
+                                   settings).diagnostics
     diags = dedupe(diags)
     if warnings_as_errors:
         diags = [as_error(d) for d in diags]
@@ -133,6 +136,18 @@ def _compile(paths, optimise, emit_ir, kind, materials_wanted, scene=None,
     source = (os.fspath(paths[0]) if not isinstance(paths[0], Source) else paths[0].name) if paths else None
     return CompileResult(Program(tuple(out), source) if ok else None,
                          _sorted(diags), dumps, tuple(sorted(imports)))
+
+
+def shown_by_settings(diags, name: str, source: Optional[str], settings):
+    """One input's findings as lint, compile and bake show them: less the
+    warnings and notes its inline suppressions (``source``: its text, when it
+    is matc source) and its settings (select, ignore, per-file-ignores) hide
+    (a matc.project.config.Filtered).  Errors are always shown."""
+    from matc.project.config import apply_settings
+    if source is not None and "matc:" in source:      # only a source with a suppression needs them
+        from matc.project.suppress import apply_suppressions
+        diags = apply_suppressions(diags, source, name)
+    return apply_settings(diags, name, settings)
 
 
 def compile_paths(paths: Sequence[str], *, optimise: bool = True, emit_ir: bool = False,
@@ -268,7 +283,7 @@ def lint_inputs(paths: Sequence, *, kind: Optional[str] = None, scene=None, over
     in the user's cache directory (matc.project.cache).  Many files are linted on every core;
     the result is the same, in the same order.  A broken configuration
     raises MatcError (E902)."""
-    from matc.project.config import Configs, Overrides, apply_settings
+    from matc.project.config import Configs, Overrides
     from matc.report import remember_source
     from matc.system.inputs import source_name
     from matc.project.walk import expand_inputs
@@ -304,13 +319,9 @@ def lint_inputs(paths: Sequence, *, kind: Optional[str] = None, scene=None, over
     for i, (job, s) in enumerate(zip(jobs, settings)):
         name = source_name(job.path)
         read_as, text = _text_of(name, kind, job.data)
-        if text is not None:
-            if i not in missed or elsewhere:    # read_input remembered it only on this process's miss
-                remember_source(name, text)
-            if read_as == "mat" and "matc:" in text:      # only a source with a suppression needs them
-                from matc.project.suppress import apply_suppressions
-                raw[i] = apply_suppressions(raw[i], text, name)
-        f = apply_settings(raw[i], name, s)
+        if text is not None and (i not in missed or elsewhere):    # read_input remembered it only on this process's miss
+            remember_source(name, text)
+        f = shown_by_settings(raw[i], name, text if read_as == "mat" else None, s)
         diags += f.diagnostics
         failing = failing or f.failing
     return LintResult(_sorted(dedupe(diags)), failing, len(jobs))

@@ -7,7 +7,7 @@ is listed in CODES with its severity and a one-line description; the man page
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import Optional
 
@@ -157,7 +157,9 @@ class Diagnostic:
     notes: tuple[Note, ...] = ()
     severity: Optional[Severity] = None   # None: the code's default
     exit_override: Optional[str] = None   # None: the code's exit class
-    replacement: Optional[Replacement] = None     # the fix a suggestion carries
+    #: The fix a suggestion carries; not part of what the finding is (a finding
+    #: read back from the lint cache is the same finding without it).
+    replacement: Optional[Replacement] = field(default=None, compare=False)
 
     @property
     def level(self) -> Severity:

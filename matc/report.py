@@ -42,6 +42,11 @@ def remember_source(path: str, text: str) -> None:
     _LINE_INDEX.pop(path, None)
 
 
+def source_of(path: str) -> Optional[str]:
+    """The remembered text of ``path``, or None."""
+    return _SOURCES.get(path)
+
+
 _BLOCK = 1 << 16
 
 

@@ -3,6 +3,7 @@ its own, and the flags that beat it (man/matc-lint.1, CONFIGURATION)."""
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -167,8 +168,10 @@ def test_compile_takes_the_import_path_too(tmp_path):
     ('per-file-ignores = ["x"]\n', 1, 20, "'per-file-ignores' must be a table"),
     ('[per-file-ignores]\n  "*.mat" = "W401"\n', 2, 13, "must be a list of strings"),
     ('per-file-ignores = {"*.mat" = 3}\n', 1, 31, "per-file-ignores '*.mat' must be a list of strings"),
-    ('approx-error = ' + "9" * 400 + '\n', 1, 16, "'approx-error': an approximation error must be a number above 0"),
-    ('approx-error = ' + "9" * 5000 + '\n', 1, 16, "a number too long to read"),
+    pytest.param('approx-error = ' + "9" * 400 + '\n', 1, 16, "'approx-error': an approximation error must be a "
+                 "number above 0", id="approx-error-400-digits"),
+    pytest.param('approx-error = ' + "9" * 5000 + '\n', 1, 16, "a number too long to read",
+                 id="approx-error-5000-digits"),
     ('approx-error = [1]\n', 1, 16, "'approx-error': an approximation error must be a number above 0"),
     ('approx-error = 1e400\n', 1, 16, "'approx-error': an approximation error must be a number above 0"),
 ])
@@ -268,3 +271,65 @@ def test_configs_are_read_once_per_directory(tmp_path):
     configs = Configs(Overrides())
     a = configs.for_path(str(tmp_path / "x" / "a.mat"))
     assert a.source == str(tmp_path / "matc.toml") and a is configs.for_path(str(tmp_path / "x" / "b.mat"))
+
+
+# A material whose import is found only through its own configuration's import-path, with an
+# unused binding that configuration ignores.
+LIB = "fn grey() = rgb(0.5, 0.5, 0.5)\n"
+USES_LIB = 'import "lib.mat"\n\nmaterial m {\n    x = 1\n    output color(front: grey())\n}\n'
+
+
+def _project(tmp_path: Path) -> Path:
+    write(tmp_path / "shared" / "lib.mat", LIB)
+    write(tmp_path / "cf" / "matc.toml", 'ignore = ["W401"]\nimport-path = ["../shared"]\n')
+    return write(tmp_path / "cf" / "f.mat", USES_LIB)
+
+
+def _every_entry_point(f: Path):
+    """What lint, compile, bake and the language server make of ``f``."""
+    from matc.lsp.server import _lint as lsp_lint
+    from matc.runtime.bake import BakeSettings
+    text = f.read_text()
+    baked = api.bake_texture(str(f), settings=BakeSettings(width=2, height=2))
+    return (codes(api.lint(str(f))), codes(api.lint(api.Source(text, str(f)))),
+            api.compile(str(f)).output, api.compile(api.Source(text, str(f))).output,
+            [d.code for d in lsp_lint(text, str(f))], codes(baked), baked.pixels.tolist())
+
+
+def test_every_entry_point_takes_the_files_configuration_whatever_the_directory(tmp_path, monkeypatch):
+    f = _project(tmp_path)
+    got = []
+    for cwd in (f.parent, tmp_path, ROOT):
+        monkeypatch.chdir(cwd)
+        got.append(_every_entry_point(f))
+    assert got[0] == got[1] == got[2]
+    lint, source_lint, output, source_output, lsp, bake, _ = got[0]
+    assert lint == source_lint == lsp == [] and bake == [] and output is not None and output == source_output
+
+
+def test_the_command_line_gives_the_same_result_from_any_directory(tmp_path):
+    f = _project(tmp_path)
+    runs = [(cli("lint", "--format", "json", f, cwd=cwd).stdout, cli("compile", "-t", "json", f, cwd=cwd).stdout)
+            for cwd in (f.parent, tmp_path, ROOT)]
+    assert runs[0] == runs[1] == runs[2] and '"materials"' in runs[0][1]
+
+
+@pytest.mark.parametrize("value, ok", [
+    ("1/1024", True), ("0.001", True), ("1", True), ("1e-3", True), ("0", False), ("-1/1024", False),
+    ("2", False), ("nan", False), ("inf", False), ("1/0", False),
+    pytest.param("9" * 400, False, id="400-digits"), ("abc", False),
+])
+def test_approx_error_has_one_range_for_the_flag_and_the_file(tmp_path, value, ok):
+    f = write(tmp_path / "a.mat", "material m {\n    output color(front: view())\n}\n")
+    flag = cli("lint", "--isolated", "--approx-error", value, f)
+    assert (flag.returncode == 0) == ok and "Traceback" not in flag.stderr, flag.stderr
+    from matc.project.config import _toml
+    as_number = _toml().loads(f"v = {value}")["v"] if re.fullmatch(r"-?[0-9.e-]+", value) else None
+    for toml_value in [f'"{value}"'] + ([value] if as_number is not None else []):     # and as a TOML number
+        write(tmp_path / "matc.toml", f"approx-error = {toml_value}\n")
+        try:
+            toml_ok = load_config(str(tmp_path / "matc.toml")) is not None
+        except MatcError as e:
+            toml_ok = False
+            assert e.diagnostics[0].span.col == len("approx-error = ") + 1, e.diagnostics[0]
+        assert toml_ok == ok, toml_value
