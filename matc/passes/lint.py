@@ -133,7 +133,8 @@ def _layer_typos(fid, frag, material: Material) -> list[Diagnostic]:
         if guess is not None:
             out.append(diag("W402", f"{describe(fid, frag, material.ids_written)}: field '{field}' names layer '{name}'; did you "
                                     f"mean '{guess}'? (layer names must match exactly)",
-                            material.field_spans.get((fid, field), frag.span),
+                            # VML: the field's element; source: the call (the fix has the literal's place)
+                            material.field_spans.get((fid, field), frag.span) if material.ids_written else frag.span,
                             replacement=_string_fix(material, fid, field, guess)))
     return out
 
