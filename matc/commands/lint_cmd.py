@@ -75,7 +75,8 @@ def _statistics(diags) -> str:
                    "paths that scene renders, check its layers and bitmaps, and take value ranges from its "
                    "lights, environment and declared layer ranges.")
 @click.option("--fix", is_flag=True, help="First apply the fixes findings carry (did-you-mean, unused bindings) "
-                                        "to the .mat FILEs, in place; then report what is left.")
+                                        "to the matc source FILEs and those in a directory, in place, with "
+                                        "the report's settings; then report what is left.")
 @click.option("--diff", "fix_diff", is_flag=True, help="Change nothing; print a unified diff of what --fix would "
                                                        "change, and exit 1 if it would change anything.")
 @color_option
@@ -84,7 +85,8 @@ def command(files, fmt, fail_on, select, ignore, exclude, config_file, isolated,
             input_format, color, scene=None, fix=False, fix_diff=False, approx_error=None):
     """Check material FILEs and report every finding, not just the first.  A
     directory is walked for .mat, .vml, .json and .bin files.  Settings come
-    from the closest pyproject.toml ([tool.matc]) or matc.toml, and flags.
+    from the pyproject.toml ([tool.matc]) or matc.toml closest to each file
+    (not to the current directory), then flags.
 
     Exit status: 0 clean, 1 findings at or above --fail-on, 2 usage, I/O or
     configuration trouble.
@@ -114,7 +116,7 @@ def command(files, fmt, fail_on, select, ignore, exclude, config_file, isolated,
     else:
         text = FORMATS[fmt](diags)
     write_output(out, text)
-    if res.files == 0 and not any(d.code == "E902" for d in diags):     # not when the configuration stopped it
+    if res.files == 0 and not diags:       # (with diagnostics: a configuration or directory stopped it)
         click.echo("matc lint: warning: no .mat, .vml, .json or .bin file found in "
                    + ", ".join(display_path(f) for f in files), err=True)
     if fmt == "text":

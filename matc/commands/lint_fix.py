@@ -18,7 +18,7 @@ from matc.diagnostics import MatcError
 from matc.display import display_path
 from matc.project.config import Configs, Overrides
 from matc.project.fixes import fix_source
-from matc.system.inputs import ReadError, Source, decode_text, read_source, sniff
+from matc.system.inputs import ReadError, Source, decode_text, read_source, read_text, sniff
 
 
 def _lint_text(path: str, input_format, overrides: Overrides):
@@ -28,9 +28,8 @@ def _lint_text(path: str, input_format, overrides: Overrides):
 
 def fixable(paths, input_format=None):
     """(path, its bytes) of each input that lint reads as matc source, and the
-    E112s of those that cannot be read; standard input and other kinds are
-    left out."""
-    from matc.diagnostics import diag
+    diagnostics of those that cannot be read; standard input and other kinds
+    are left out."""
     from matc.limits import MAX_TEXT_BYTES
     out, trouble = [], []
     for path in paths:
@@ -38,8 +37,8 @@ def fixable(paths, input_format=None):
             continue
         try:
             data = read_source(path, MAX_TEXT_BYTES)
-        except ReadError as e:
-            trouble.append(diag("E112", str(e)))
+        except ReadError:
+            trouble += read_text(path)[1]       # says why, as lint would
             continue
         if (input_format or sniff(path, data)) == "mat":
             out.append((path, data))
