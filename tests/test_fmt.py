@@ -207,3 +207,22 @@ def test_comments_anywhere_survive_and_formatting_is_idempotent(path, rnd):
     for k in range(1, n + 1):
         assert re.search(rf"# c{k}$", once, re.M)
     assert graph_keys(once, str(path)) == graph_keys(mangled, str(path))
+
+
+def test_fmt_refuses_to_overwrite_an_edit_saved_while_it_ran(tmp_path, monkeypatch):
+    from matc import api
+    f = tmp_path / "m.mat"
+    f.write_text("material m {output color(front: view())}\n")
+    real = api.fmt
+
+    def saved_meanwhile(path, *args, **kwargs):
+        res = real(path, *args, **kwargs)
+        with open(f, "a", encoding="utf-8") as out:       # an editor saves after the read, before the write
+            out.write("# added while formatting\n")
+        return res
+
+    monkeypatch.setattr(api, "fmt", saved_meanwhile)
+    r = matc("fmt", f, text=True)
+    assert r.returncode == 2 and "changed while matc was working on it" in r.stderr, r.stderr
+    assert f.read_text() == "material m {output color(front: view())}\n# added while formatting\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.mat"]

@@ -204,6 +204,20 @@ async def test_definition_into_the_stdlib(client, workdir):
     assert got and Path(got[0].uri).name == fn_file.name
 
 
+async def test_a_documents_own_configuration_gives_its_import_path(client, workdir):
+    # the server's directory has no matc.toml; the document's has, and its import-path holds shades.mat
+    (workdir / "shared").mkdir(exist_ok=True)
+    (workdir / "shared" / "shades.mat").write_text("fn shade(x) = x * 0.5\n")
+    (workdir / "proj").mkdir(exist_ok=True)
+    (workdir / "proj" / "matc.toml").write_text('import-path = ["../shared"]\nignore = ["W401"]\n')
+    path = workdir / "proj" / "uses.mat"
+    text = 'import "shades.mat"\nmaterial s {\n    x = 1\n    output color(front: shade(rgb(1, 1, 1)))\n}\n'
+    got = await open_doc(client, path, text)
+    assert [d.code for d in got] == []          # no E103, and W401 ignored as the file's configuration says
+    got = await client.text_document_definition_async(T.DefinitionParams(**at(3, 24, uri(path))))
+    assert got and Path(got[0].uri).name == "shades.mat"
+
+
 def _arity(path: Path, fn: str) -> int:
     head = next(line for line in path.read_text().split("\n") if line.startswith(f"fn {fn}("))
     inside = head.split("(", 1)[1].split(")", 1)[0]

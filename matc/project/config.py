@@ -25,6 +25,7 @@ from typing import Optional
 from matc.diagnostics import CODES, MatcError, Severity, diag
 from matc.frontend.approximate import DEFAULT_APPROX_ERROR, parse_approx_error
 from matc.ir.fragments import Span
+from matc.project.toml_places import line_col as _line_col, place as _place, toml_reader as _toml
 
 CONFIG_NAMES = ("matc.toml", "pyproject.toml")
 FAIL_ON = {"error": Severity.ERROR, "warning": Severity.WARNING, "note": Severity.NOTE, "never": None}
@@ -213,14 +214,6 @@ def _config_in(d: str) -> Optional[str]:
     return None
 
 
-def _toml():
-    try:
-        import tomllib
-    except ModuleNotFoundError:          # Python 3.10: the same parser, as a package
-        import tomli as tomllib
-    return tomllib
-
-
 def _bad(path: str, message: str, line: int = 1, col: int = 1) -> MatcError:
     return MatcError([diag("E902", message, Span(path, line, col, line, col + 1))])
 
@@ -253,86 +246,6 @@ def _table(doc: dict, path: str):
         return doc
     tool = doc.get("tool")
     return tool.get("matc") if isinstance(tool, dict) else None
-
-
-# --------------------------------------------------------------------------- places in the file
-# The TOML reader gives values, not places: a key's place is found again in
-# the text, by the table it is in (so [tool.ruff]'s select is not [tool.matc]'s).
-
-_KEY_PART = r"""(?:[A-Za-z0-9_-]+|"(?:[^"\\\n]|\\.)*"|'[^'\n]*')"""
-_DOTTED = rf"{_KEY_PART}(?:[ \t]*\.[ \t]*{_KEY_PART})*"
-_HEADER = re.compile(rf"[ \t]*\[\[?[ \t]*({_DOTTED})[ \t]*\]")
-_ASSIGN = re.compile(rf"[ \t]*({_DOTTED})[ \t]*=[ \t]*")
-
-
-def _line_col(text: str, i: int) -> tuple[int, int]:
-    return text.count("\n", 0, i) + 1, i - (text.rfind("\n", 0, i) + 1) + 1
-
-
-def _key_parts(dotted: str) -> tuple[str, ...]:
-    """``a."b.c".d`` as ("a", "b.c", "d"), unquoted as TOML reads it."""
-    doc = _toml().loads(dotted + " = 0")
-    parts = []
-    while isinstance(doc, dict) and len(doc) == 1:
-        k, doc = next(iter(doc.items()))
-        parts.append(k)
-    return tuple(parts)
-
-
-def _inline(text: str, i: int, prefix: tuple, want: tuple):
-    """In the inline table opening at ``text[i]``: (key's, value's offset) of
-    ``want``, or None."""
-    depth, j = 0, i
-    while j < len(text):
-        c = text[j]
-        if c in "\"'":
-            close = text.find(c, j + 1)
-            j = len(text) if close < 0 else close + 1
-            continue
-        if c == "}" or c == "\n":
-            return None
-        if c in "{," and depth == 0:
-            m = _ASSIGN.match(text, j + 1)
-            if m:
-                path = prefix + _key_parts(m.group(1))
-                if path == want:
-                    return m.start(1), m.end()
-                if want[:len(path)] == path and text.startswith("{", m.end()):
-                    found = _inline(text, m.end(), path, want)
-                    if found:
-                        return found
-                j = m.end()
-                continue
-        if c == "[":
-            depth += 1
-        elif c == "]":
-            depth -= 1
-        j += 1
-    return None
-
-
-def _place(text: str, want: tuple) -> Optional[tuple[int, int]]:
-    """(offset of the key, offset of its value) of the key path ``want``
-    (("tool", "matc", "fail-on")), in a [table], dotted or inline; None when
-    not found."""
-    table: tuple = ()
-    pos = 0
-    for line in text.split("\n"):
-        h = _HEADER.match(line)
-        if h:
-            table = _key_parts(h.group(1))
-        else:
-            m = _ASSIGN.match(line)
-            if m:
-                path = table + _key_parts(m.group(1))
-                if path == want:
-                    return pos + m.start(1), pos + m.end()
-                if want[:len(path)] == path and line.startswith("{", m.end()):
-                    found = _inline(line, m.end(), path, want)
-                    if found:
-                        return pos + found[0], pos + found[1]
-        pos += len(line) + 1
-    return None
 
 
 def load_config(path: str) -> Settings:
