@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import difflib
 import hashlib
+import os
+import re
 import sys
 
 import click
@@ -19,6 +21,9 @@ from matc.display import display_path
 from matc.project.config import Configs, Overrides
 from matc.project.fixes import fix_source
 from matc.system.inputs import ReadError, Source, decode_text, read_source, read_text, sniff
+
+
+_IMPORT = re.compile(r"^[ \t]*import\b", re.M)
 
 
 def _lint_text(path: str, input_format, overrides: Overrides):
@@ -64,11 +69,13 @@ def fix_files(files, *, show_diff: bool, input_format=None, overrides: Overrides
     trouble += unreadable
     read: dict[str, bytes] = {}
     texts: dict[str, str] = {}
+    seen: set[str] = set()
     for path, data in found:
         text, errors = decode_text(data, path)
         if text is None:
             trouble += errors
-        elif path not in texts:
+        elif os.path.realpath(path) not in seen:     # one file named twice is fixed once
+            seen.add(os.path.realpath(path))
             read[path], texts[path] = data, text
     made = _fix_together(texts, input_format, overrides, trouble)
     changed = False
@@ -95,16 +102,17 @@ def fix_files(files, *, show_diff: bool, input_format=None, overrides: Overrides
 def _fix_together(texts: dict[str, str], input_format, overrides: Overrides, trouble: list) -> dict[str, int]:
     """Fix ``texts`` (path -> text) in place, as one set; returns how many
     fixes each file took."""
-    import os
     from matc.frontend.loader import unsaved_texts
     from matc.project.fixes import MAX_ROUNDS
     made = dict.fromkeys(texts, 0)
     broken: set[str] = set()
-    for _ in range(MAX_ROUNDS):
+    # Only a file that imports can lint differently once another is fixed: the others take one round.
+    importing = {p for p, t in texts.items() if _IMPORT.search(t)}
+    for round_ in range(MAX_ROUNDS):
         again = False
         with unsaved_texts({os.path.realpath(p): t for p, t in texts.items()}):
             for path, text in texts.items():
-                if path in broken:
+                if path in broken or (round_ > 0 and path not in importing):
                     continue
                 try:
                     new, fixes = fix_source(text, path, _lint_text(path, input_format, overrides))
@@ -116,6 +124,6 @@ def _fix_together(texts: dict[str, str], input_format, overrides: Overrides, tro
                     texts[path] = new
                     made[path] += len(fixes)
                     again = True
-        if not again or len(texts) == 1:
+        if not again or not importing:
             break
     return made
