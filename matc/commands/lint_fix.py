@@ -16,7 +16,7 @@ import sys
 
 import click
 
-from matc.diagnostics import MatcError
+from matc.diagnostics import MatcError, dedupe
 from matc.display import display_path
 from matc.project.config import Configs, Overrides
 from matc.project.fixes import fix_source
@@ -96,7 +96,7 @@ def fix_files(files, *, show_diff: bool, input_format=None, overrides: Overrides
             continue
         n = made[path]
         click.echo(f"fixed {n} finding{'s' if n != 1 else ''} in {display_path(path)}", err=True)
-    return changed, trouble
+    return changed, dedupe(trouble)          # files under one broken configuration: said once
 
 
 def _fix_together(texts: dict[str, str], input_format, overrides: Overrides, trouble: list) -> dict[str, int]:
