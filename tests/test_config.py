@@ -3,6 +3,7 @@ its own, and the flags that beat it (man/matc-lint.1, CONFIGURATION)."""
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -152,13 +153,27 @@ def test_compile_takes_the_import_path_too(tmp_path):
     assert [d.code for d in res.diagnostics] == ["E902"] and res.exit_status() == 2
 
 
+# A value of the wrong kind is reported at the value; an unknown key at the key.
 @pytest.mark.parametrize("text, line, col, words", [
     ('select = ["W401"\nignore = []\n', 2, 1, "not valid TOML"),
     ('select = ["W401"]\n\nfail_on = "warning"\n', 3, 1, "unknown key 'fail_on'"),
-    ('ignore = ["W401"]\nselect = "W401"\n', 2, 1, "must be a list of strings"),
-    ('select = ["W9999"]\n', 1, 1, "not a warning or note code"),
-    ('fail-on = "sometimes"\n', 1, 1, "must be one of"),
-    ('[per-file-ignores]\n  "*.mat" = "W401"\n', 2, 3, "must be a list of strings"),
+    ('ignore = ["W401"]\nselect = "W401"\n', 2, 10, "must be a list of strings"),
+    ('select = ["W401", 1]\n', 1, 10, "'select' must be a list of strings, not one holding a number"),
+    ('select = ["W9999"]\n', 1, 10, "not a warning or note code"),
+    ('fail-on = "sometimes"\n', 1, 11, "must be one of"),
+    ('fail-on = ["error"]\n', 1, 11, "'fail-on' must be one of error, warning, note, never, not an array"),
+    ('\nfail-on   =  {a = 1}\n', 2, 14, "'fail-on' must be one of error, warning, note, never, not a table"),
+    ('extend-exclude = 3\n', 1, 18, "'extend-exclude' must be a list of strings, not a number"),
+    ('import-path = [true]\n', 1, 15, "'import-path' must be a list of strings, not one holding a boolean"),
+    ('per-file-ignores = ["x"]\n', 1, 20, "'per-file-ignores' must be a table"),
+    ('[per-file-ignores]\n  "*.mat" = "W401"\n', 2, 13, "must be a list of strings"),
+    ('per-file-ignores = {"*.mat" = 3}\n', 1, 31, "per-file-ignores '*.mat' must be a list of strings"),
+    pytest.param('approx-error = ' + "9" * 400 + '\n', 1, 16, "'approx-error': an approximation error must be a "
+                 "number above 0", id="approx-error-400-digits"),
+    pytest.param('approx-error = ' + "9" * 5000 + '\n', 1, 16, "a number too long to read",
+                 id="approx-error-5000-digits"),
+    ('approx-error = [1]\n', 1, 16, "'approx-error': an approximation error must be a number above 0"),
+    ('approx-error = 1e400\n', 1, 16, "'approx-error': an approximation error must be a number above 0"),
 ])
 def test_a_broken_configuration_is_e902_at_its_place(tmp_path, text, line, col, words):
     cfg = write(tmp_path / "matc.toml", text)
@@ -167,6 +182,69 @@ def test_a_broken_configuration_is_e902_at_its_place(tmp_path, text, line, col, 
     d = e.value.diagnostics[0]
     assert d.code == "E902" and words in d.message, d.message
     assert (d.span.file, d.span.line, d.span.col) == (str(cfg), line, col)
+
+
+@pytest.mark.parametrize("text, line, col, words", [
+    # [tool.ruff]'s select is not the one at fault
+    ('[tool.ruff]\nselect = ["E"]\n[tool.matc]\nselect = "W"\n', 4, 10, "'select' must be a list of strings"),
+    ('[tool]\nmatc = {fail-on = 1}\n', 2, 19, "'fail-on' must be one of"),
+    ('[tool]\nmatc.fail-on = ["x"]\n', 2, 16, "'fail-on' must be one of"),
+    ('[tool]\nmatc = 3\n', 2, 8, "'tool.matc' must be a table"),
+])
+def test_a_broken_pyproject_is_e902_at_the_value_however_spelt(tmp_path, text, line, col, words):
+    cfg = write(tmp_path / "pyproject.toml", text)
+    with pytest.raises(MatcError) as e:
+        load_config(str(cfg))
+    d = e.value.diagnostics[0]
+    assert d.code == "E902" and words in d.message, d.message
+    assert (d.span.line, d.span.col) == (line, col)
+
+
+@pytest.mark.parametrize("table", [
+    '[tool.matc]\nignore = ["W401"]\n',
+    '[tool."matc"]\nignore = ["W401"]\n',
+    "[tool.'matc']\nignore = ['W401']\n",
+    '[tool]\nmatc = {ignore = ["W401"]}\n',
+    '[tool]\nmatc.ignore = ["W401"]\n',
+    'tool.matc.ignore = ["W401"]\n',
+    'tool = {matc = {ignore = ["W401"]}}\n',
+])
+def test_every_toml_spelling_of_tool_matc_is_read(tmp_path, table):
+    write(tmp_path / "pyproject.toml", '[project]\nname = "x"\n' + table if table.startswith("[") else table)
+    f = write(tmp_path / "a.mat", WARNED)
+    assert codes(api.lint(str(f))) == ["W402"]
+
+
+def test_a_type_error_in_the_configuration_exits_2_without_a_traceback(tmp_path):
+    write(tmp_path / "matc.toml", 'fail-on = ["error"]\n')
+    f = write(tmp_path / "a.mat", WARNED)
+    for args in (("lint", f), ("compile", f, "-o", tmp_path / "out.bin")):
+        r = cli(*args)
+        assert r.returncode == 2, r.stderr
+        out = r.stdout + r.stderr
+        assert f"{tmp_path / 'matc.toml'}:1:11: error: 'fail-on' must be one of" in out, out
+        assert "Traceback" not in out and "no .mat" not in out
+    assert not (tmp_path / "out.bin").exists()
+
+
+def test_a_file_1100_directories_deep_finds_its_configuration(tmp_path):
+    write(tmp_path / "matc.toml", 'ignore = ["W401"]\n')
+    deep = tmp_path
+    try:
+        for _ in range(1100):           # os.makedirs recurses as deep as the tree
+            deep = deep / "d"
+            deep.mkdir()
+        f = write(deep / "a.mat", WARNED)
+        assert codes(api.lint(str(f))) == ["W402"]
+        configs = Configs(Overrides())
+        s = configs.for_path(str(f))
+        assert s.source == str(tmp_path / "matc.toml") and s.ignore == ("W401",)
+        assert configs.for_dir(str(deep.parent)) is s       # every directory on the way remembered
+    finally:                            # shutil.rmtree (pytest's clean-up) recurses too
+        (deep / "a.mat").unlink(missing_ok=True)
+        while deep != tmp_path:
+            deep.rmdir()
+            deep = deep.parent
 
 
 def test_a_broken_configuration_exits_2_with_file_line_col(tmp_path):
@@ -193,3 +271,65 @@ def test_configs_are_read_once_per_directory(tmp_path):
     configs = Configs(Overrides())
     a = configs.for_path(str(tmp_path / "x" / "a.mat"))
     assert a.source == str(tmp_path / "matc.toml") and a is configs.for_path(str(tmp_path / "x" / "b.mat"))
+
+
+# A material whose import is found only through its own configuration's import-path, with an
+# unused binding that configuration ignores.
+LIB = "fn grey() = rgb(0.5, 0.5, 0.5)\n"
+USES_LIB = 'import "lib.mat"\n\nmaterial m {\n    x = 1\n    output color(front: grey())\n}\n'
+
+
+def _project(tmp_path: Path) -> Path:
+    write(tmp_path / "shared" / "lib.mat", LIB)
+    write(tmp_path / "cf" / "matc.toml", 'ignore = ["W401"]\nimport-path = ["../shared"]\n')
+    return write(tmp_path / "cf" / "f.mat", USES_LIB)
+
+
+def _every_entry_point(f: Path):
+    """What lint, compile, bake and the language server make of ``f``."""
+    from matc.lsp.server import _lint as lsp_lint
+    from matc.runtime.bake import BakeSettings
+    text = f.read_text()
+    baked = api.bake_texture(str(f), settings=BakeSettings(width=2, height=2))
+    return (codes(api.lint(str(f))), codes(api.lint(api.Source(text, str(f)))),
+            api.compile(str(f)).output, api.compile(api.Source(text, str(f))).output,
+            [d.code for d in lsp_lint(text, str(f))], codes(baked), baked.pixels.tolist())
+
+
+def test_every_entry_point_takes_the_files_configuration_whatever_the_directory(tmp_path, monkeypatch):
+    f = _project(tmp_path)
+    got = []
+    for cwd in (f.parent, tmp_path, ROOT):
+        monkeypatch.chdir(cwd)
+        got.append(_every_entry_point(f))
+    assert got[0] == got[1] == got[2]
+    lint, source_lint, output, source_output, lsp, bake, _ = got[0]
+    assert lint == source_lint == lsp == [] and bake == [] and output is not None and output == source_output
+
+
+def test_the_command_line_gives_the_same_result_from_any_directory(tmp_path):
+    f = _project(tmp_path)
+    runs = [(cli("lint", "--format", "json", f, cwd=cwd).stdout, cli("compile", "-t", "json", f, cwd=cwd).stdout)
+            for cwd in (f.parent, tmp_path, ROOT)]
+    assert runs[0] == runs[1] == runs[2] and '"materials"' in runs[0][1]
+
+
+@pytest.mark.parametrize("value, ok", [
+    ("1/1024", True), ("0.001", True), ("1", True), ("1e-3", True), ("0", False), ("-1/1024", False),
+    ("2", False), ("nan", False), ("inf", False), ("1/0", False),
+    pytest.param("9" * 400, False, id="400-digits"), ("abc", False),
+])
+def test_approx_error_has_one_range_for_the_flag_and_the_file(tmp_path, value, ok):
+    f = write(tmp_path / "a.mat", "material m {\n    output color(front: view())\n}\n")
+    flag = cli("lint", "--isolated", "--approx-error", value, f)
+    assert (flag.returncode == 0) == ok and "Traceback" not in flag.stderr, flag.stderr
+    from matc.project.config import _toml
+    as_number = _toml().loads(f"v = {value}")["v"] if re.fullmatch(r"-?[0-9.e-]+", value) else None
+    for toml_value in [f'"{value}"'] + ([value] if as_number is not None else []):     # and as a TOML number
+        write(tmp_path / "matc.toml", f"approx-error = {toml_value}\n")
+        try:
+            toml_ok = load_config(str(tmp_path / "matc.toml")) is not None
+        except MatcError as e:
+            toml_ok = False
+            assert e.diagnostics[0].span.col == len("approx-error = ") + 1, e.diagnostics[0]
+        assert toml_ok == ok, toml_value
