@@ -3,6 +3,7 @@ the function (float64 evaluator) within the error lint reports, and that
 the reported error is within the target, for random ranges and targets."""
 import math
 import re
+import time
 
 import numpy as np
 import pytest
@@ -238,6 +239,40 @@ def test_too_many_steps_is_an_error():
     assert got[0][0] == "E120" and "ramps" in got[0][1]
 
 
+#: Built-ins at extreme arguments: each lowers (None) or is refused with a code, at once, never raising.
+EXTREMES = [
+    ("sin(smoothstep(0.2, 0.8, transparency()) * 0.5)", None),    # a range of +-1.2e-322: the note's bound
+    ("mod(u, 5e-324)", "E120"), ("mod(u, 1e308)", None), ("mod(u * 1e308, 1e-308)", "E120"),
+    ("sin(u * 1000)", "E120"), ("sin(u * 10000)", "E120"), ("sin(u * 1e6)", "E120"), ("cos(u * 1e308)", "E120"),
+    ("sin(u * inf)", "E120"), ("sin(u * -0)", None), ("pow(u * 1e6, 2.2)", "E120"), ("pow(u, 5e-324)", None),
+    ("sqrt(u * 5e-324)", None), ("sqrt(u * 1e-300)", None), ("pow(u + 1e-300, -1.5)", "E120"),
+    ("pow(u - 0.5, -1)", "E120"), ("step(-1e308, u)", None), ("step(5e-324, u)", None),
+    ("smoothstep(-1e308, 1e308, u)", None), ("fract(u * 100000)", "E120"),
+    ("floor(remap(u, 0, 1, -1e308, 1e308))", "E107"), ("remap(u, 0, 1, nan, 1)", "E107"),
+]
+
+
+@pytest.mark.parametrize("expr,code", EXTREMES)
+def test_extreme_arguments_lower_or_are_refused_at_once(expr, code):
+    start = time.process_time()
+    assert [c for c, _ in codes(body(expr))] == ([code] if code else [])
+    assert time.process_time() - start < 1.0
+
+
+@pytest.mark.parametrize("target", [1e-9, 1e-16, 1e-300, 5e-324])
+def test_a_tiny_target_is_refused_at_once(target):
+    start = time.process_time()
+    got = [d for d in lowered(body("sin(u) + sqrt(u) + pow(u, 0.1)"), approx_error=target).diagnostics
+           if d.level >= 2]
+    assert [d.code for d in got] == ["E120"] * 3 and "allow more error" in got[0].message
+    assert time.process_time() - start < 1.0
+
+
+def test_the_error_note_rounds_a_subnormal_bound_up():
+    assert approximate._up(1.2e-322) == "1.19e-322" and approximate._up(0.000879) == "0.000879"
+    assert approximate._up(9.991e-5) == "0.0001" and approximate._up(4.94e-324) == "4.94e-324"
+
+
 @pytest.mark.parametrize("expr,word", [("mod(u, 0)", "mod()"), ("remap(u, 1, 1, 0, 1)", "remap()"),
                                        ("smoothstep(0.5, 0.5, u)", "smoothstep()")])
 def test_bad_constants_are_bad_arguments(expr, word):
@@ -391,3 +426,33 @@ def test_ramps_past_the_fragment_limit_are_e209():
     calls = ir.MAX_FRAGMENTS // (2 * ramps - 1) + 1        # each: its ramps and the blenders adding them
     got = lowered(body(" + ".join(["sin(u * 70)"] * calls)))
     assert [d.code for d in got.diagnostics if d.level >= 2] == ["E209"] and not got.materials
+
+
+# --------------------------------------------------------------------------- bounded fitting
+
+
+@pytest.mark.parametrize("curve,lo,hi", [(fit.sin_curve(), 0.0, 4.0), (fit.sin_curve(), -3.0, 50.0),
+                                         (fit.cos_curve(), -0.5, 0.5), (fit.cos_curve(), 1.0, 2.0),
+                                         (fit.pow_curve(0.1), 0.0, 1.0), (fit.pow_curve(7.5), 0.5, 3.0),
+                                         (fit.pow_curve(-1.5), 1.0, 2.0), (fit.pow_curve(2.2), 0.0, 1.0)])
+@pytest.mark.parametrize("target", [1e-2, 1e-3, 1e-4])
+def test_the_points_claimed_before_fitting_are_no_more_than_the_fit_needs(curve, lo, hi, target):
+    try:
+        needed = len(fit.fit(curve, lo, hi, target, 2000))
+    except fit.TooManyPoints:
+        needed = math.inf
+    assert curve.min_points(lo, hi, target) <= needed
+
+
+def test_the_batched_chord_errors_are_the_chord_errors():
+    for curve, a in ((fit.sin_curve(), 0.3), (fit.pow_curve(0.5), 0.0), (fit.pow_curve(0.5), 1e-9)):
+        ends = a + np.geomspace(1e-6, 2.0, 9)
+        got = fit._chord_errors(curve, a, ends)
+        assert np.allclose(got, [fit._chord_error(curve, a, e) for e in ends], rtol=1e-12, atol=0)
+
+
+def test_the_fit_stops_at_its_point_limit():
+    start = time.process_time()
+    with pytest.raises(fit.TooManyPoints):
+        fit.fit(fit.sin_curve(), 0.0, 1e6, 1e-3, 721)
+    assert time.process_time() - start < 1.0

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import functools
 import math
+from decimal import Decimal
 import sys
 from dataclasses import dataclass
 from typing import Mapping, Optional
@@ -32,6 +33,8 @@ DEFAULT_APPROX_ERROR = 1.0 / 1024
 #: Ramps one call may lower to, per channel: past this the range is too wide
 #: for the target (fract over [0, 10000] would need 445 ramps).
 MAX_RAMPS_PER_CALL = 16
+#: The breakpoints those ramps hold: each shares its first with the one before.
+MAX_POINTS_PER_CALL = MAX_RAMPS_PER_CALL * (ir.RAMP_MAX_POINTS - 1) + 1
 
 #: Built-ins whose lowering is an approximation (their error is reported);
 #: the others that lower to ramps are exact up to rounding.
@@ -143,37 +146,71 @@ def fit_channel(func: str, k: tuple, lo: float, hi: float, target: float) -> Low
         # The point before keeps float32 right at the edge: there the two
         # floats are one, and a ramp's first point would win.
         e = k[0]
-        return Lowered((((e - max(1.0, abs(e)), 0.0), (math.nextafter(e, -math.inf), 0.0), (e, 1.0)),), 0.0, lo, hi)
+        below = max(e - max(1.0, abs(e)), -sys.float_info.max)     # step(-1e308, x): not at -inf
+        return Lowered((((below, 0.0), (math.nextafter(e, -math.inf), 0.0), (e, 1.0)),), 0.0, lo, hi)
     if func == "smoothstep":
         e0, e1 = k
         pts = ((e0, 0.0), (e1, 1.0)) if e0 < e1 else ((e1, 1.0), (e0, 0.0))
         return Lowered((pts,), 0.0, lo, hi)
     jumps = curve.jump_count(lo, hi)
-    if 2 * jumps + 2 > MAX_RAMPS_PER_CALL * (ir.RAMP_MAX_POINTS - 1):
-        raise ValueError(f"its argument's range [{_num(lo)}, {_num(hi)}] crosses {jumps} steps, more than "
+    if 2 * jumps + 2 > MAX_POINTS_PER_CALL:
+        raise ValueError(f"its argument's range [{_num(lo)}, {_num(hi)}] crosses {_count(jumps)} steps, more than "
                          f"{MAX_RAMPS_PER_CALL} ramps can hold; narrow it with clamp(x, lo, hi)")
     if func in ("pow", "sqrt") and lo < 0.0 and not float(k[0] if func == "pow" else 0.5).is_integer():
         raise ValueError(f"its argument can be negative (down to {_num(lo)}), where a power of "
                          f"{_num(k[0] if func == 'pow' else 0.5)} is not a number; wrap it in max(x, 0)")
     with np.errstate(all="ignore"):
-        ends = curve.f(np.array([lo, (lo + hi) / 2, hi]))
-    if not np.all(np.isfinite(ends)):
+        ends = curve.f(np.array([lo, lo / 2 + hi / 2, hi]))
+    if not np.all(np.isfinite(ends)) or not math.isfinite(hi - lo):
         raise ValueError(f"it is not finite over its argument's range [{_num(lo)}, {_num(hi)}]; "
                          "narrow the argument with clamp(x, lo, hi)")
+    # Refused before any fitting where the curve alone says the ramps cannot
+    # hold it; and the fitting stops as soon as they cannot: either way the
+    # work is bounded whatever the range and the target.
+    at_least = min(curve.min_points(lo, hi, target), fit.float_count(lo, hi))
+    if func in APPROXIMATED and at_least > MAX_POINTS_PER_CALL:
+        raise _too_many(lo, hi, target, at_least)
+    if func in APPROXIMATED and _rounding(((lo, float(np.max(np.abs(ends)))),)) > target:
+        raise _rounding_over(lo, hi, target)
     tolerance = target * fit.AIM
+    if func not in APPROXIMATED:
+        # Linear between its steps, so a chord there is exact but for rounding,
+        # which a tiny target must not split into a point a float; (a step the
+        # jump search missed still splits its chord.)
+        tolerance = max(tolerance, 64.0 * sys.float_info.epsilon * max(abs(lo), abs(hi), float(np.max(np.abs(ends)))))
     for _ in range(4):
-        points = fit.fit(curve, lo, hi, tolerance)
+        try:
+            points = fit.fit(curve, lo, hi, tolerance, MAX_POINTS_PER_CALL)
+        except fit.TooManyPoints:
+            raise _too_many(lo, hi, target) from None
         chain = fit.chain_points(points)
         if len(chain) > MAX_RAMPS_PER_CALL:
-            raise ValueError(f"over its argument's range [{_num(lo)}, {_num(hi)}] it needs more than "
-                             f"{MAX_RAMPS_PER_CALL} ramps of {ir.RAMP_MAX_POINTS} points for an error of "
-                             f"{_num(target)}; narrow it with clamp(x, lo, hi) or allow more error "
-                             "(--approx-error)")
+            raise _too_many(lo, hi, target)
         error = fit.chain_error(curve, chain) + _rounding(points)
         if func not in APPROXIMATED or error <= target:
             return Lowered(chain, error if func in APPROXIMATED else 0.0, lo, hi)
+        if _rounding(points) > target:      # finer ramps round no less
+            raise _rounding_over(lo, hi, target)
         tolerance /= 2.0
     raise ValueError(f"its error over [{_num(lo)}, {_num(hi)}] stays above {_num(target)}")
+
+
+def _rounding_over(lo: float, hi: float, target: float) -> ValueError:
+    return ValueError(f"over its argument's range [{_num(lo)}, {_num(hi)}] the rounding of its values alone is "
+                      f"more than an error of {_num(target)}; allow more error (--approx-error) or narrow the "
+                      "argument with clamp(x, lo, hi)")
+
+
+def _too_many(lo: float, hi: float, target: float, at_least: float = 0.0) -> ValueError:
+    need = f" (at least {_count(at_least)} points)" if at_least else ""
+    return ValueError(f"over its argument's range [{_num(lo)}, {_num(hi)}] it needs more than "
+                      f"{MAX_RAMPS_PER_CALL} ramps of {ir.RAMP_MAX_POINTS} points{need} for an error of "
+                      f"{_num(target)}; narrow it with clamp(x, lo, hi) or allow more error (--approx-error)")
+
+
+def _count(n) -> str:
+    """A count that may be past any float (10^400 steps is inf)."""
+    return "more than 1e308" if n > 1e308 else f"{n:.3g}" if n >= 1e6 else str(int(n))
 
 
 def _rounding(points) -> float:
@@ -300,11 +337,14 @@ def _note(p: Pending, lowered: dict, ramps: int, target: float, grey: bool):
 
 
 def _up(x: float) -> str:
-    """``x`` to three significant digits, rounded up: a bound stays a bound."""
+    """``x`` to three significant digits, rounded up: a bound stays a bound.
+    In decimal, which a subnormal bound (1e-322) cannot underflow."""
     if x <= 0.0 or not math.isfinite(x):
         return f"{x:.3g}"
-    step = 10.0 ** (math.floor(math.log10(x)) - 2)
-    return f"{math.ceil(x / step - 1e-9) * step:.3g}"
+    near = Decimal(f"{x:.3g}")
+    if float(near) < x * (1.0 - 1e-9):        # rounded down: one unit of the third digit up
+        near += Decimal(1).scaleb(near.adjusted() - 2)
+    return f"{float(near):.3g}"
 
 
 def _unbounded(p: Pending, channels: list, spans: tuple, grey: bool, origins: list):

@@ -609,6 +609,10 @@ class MaterialLowering:
             return False
         if func == "remap" and any(a == b for a, b in zip(v["from_low"], v["from_high"])):
             return bad("remap()'s from_low and from_high must differ in every channel")
+        if func == "remap" and not all(map(math.isfinite, sum(_remap_affine(
+                v["from_low"], v["from_high"], v["to_low"], v["to_high"]), ()))):
+            return bad("remap()'s scale, (to_high - to_low) / (from_high - from_low), and its offset must be "
+                       "finite numbers in every channel")
         if func == "mod" and any(y == 0.0 or not math.isfinite(y) for y in v["y"]):
             return bad("mod()'s y must be a finite constant other than 0 in every channel")
         if func == "smoothstep" and any(a == b for a, b in zip(v["edge0"], v["edge1"])):
