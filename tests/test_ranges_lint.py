@@ -11,6 +11,9 @@ from cli_support import matc
 
 from matc import api
 from matc.diagnostics import MatcError
+from matc.frontend.loader import load_source
+from matc.ir.fragments import Output
+from matc.passes.ranges import value_ranges
 from matc.readers.scene import parse_scene
 
 
@@ -49,6 +52,16 @@ def test_colours_within_one_and_unbounded_ones_are_not_warned(tmp_path):
     r = api.lint(src, isolated=True, cache=False)
     assert not [d for d in r.diagnostics if d.code.startswith("E")], r.diagnostics
     assert codes(r.diagnostics) == []
+
+
+@pytest.mark.parametrize("expr, low, high", [("sin(u * 6.2831853)", -1.0, 1.0), ("sin(u * 70)", -1.0, 1.0),
+                                             ("cos(u * 20) * 0.5 + 0.5", 0.0, 1.0), ("pow(u, 2.2) * 1.5", 0.0, 1.5)])
+def test_a_lowered_built_in_ranges_over_its_own_values_not_its_ramps_added(expr, low, high):
+    src = f'material wave {{\n    u = geometry("map_u", "map_u", "map_u")\n    output color(front: {expr})\n}}\n'
+    m = load_source(src, "wave.mat").materials[0]
+    out = next(f for f in m.fragments.values() if isinstance(f, Output))
+    got = value_ranges(m.fragments)[out.front].channels[0]
+    assert low - 0.002 < got.lo <= low + 0.01 and high - 0.01 <= got.hi < high + 0.002, got
 
 
 def test_a_divisor_that_can_be_zero_is_w411(tmp_path):

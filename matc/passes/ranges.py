@@ -61,8 +61,8 @@ from dataclasses import dataclass
 from typing import Mapping, Optional
 
 from matc.diagnostics import MatcError
-from matc.ir.fragments import (Alternative, Fragment, Output, Ramp, RampType, Texture, fragment_key, link_fields,
-                               links)
+from matc.ir.fragments import (Alternative, Blender, BlendType, Fragment, Output, Ramp, RampType, Texture,
+                               fragment_key, link_fields, links)
 from matc.ir.graph import topological_order
 from matc.semantics.interval import (EVERYTHING, INF, Interval, ImageBounds, IntervalMath, Scene, Value,
                                      convex_hull, float32_safe)
@@ -278,14 +278,78 @@ def _texture_bound(frag: Texture, scene: _ContextScene, m: Range) -> Optional[Ra
     return Range(tuple(out))
 
 
+#: The most fragments of an add tree searched for summed ramps (a lowered
+#: built-in has at most 3 chains of 16 ramps and their 47 adds).
+_SUM_TREE_LIMIT = 128
+
+
+def ramp_sum_leaves(frag: Fragment, fragments: Mapping[int, Fragment]) -> Optional[tuple]:
+    """The linear ramps an add blender sums, when that is all it sums (two
+    or more, all reading one fragment): how matc.frontend.approximate lowers
+    a built-in; None otherwise."""
+    if not (isinstance(frag, Blender) and frag.type == BlendType.ADD):
+        return None
+    leaves, stack, seen = [], [frag], 0
+    while stack:
+        f = stack.pop()
+        seen += 1
+        if seen > _SUM_TREE_LIMIT:
+            return None
+        if isinstance(f, Blender) and f.type == BlendType.ADD:
+            kids = [fragments.get(r) if r is not None else None for r in (f.data_a, f.data_b)]
+            if any(k is None or k is f for k in kids):
+                return None
+            stack.extend(kids)
+        elif isinstance(f, Ramp) and f.type == RampType.LINEAR and f.points and 0 <= int(f.channel) < 3:
+            leaves.append(f)
+        else:
+            return None
+    return tuple(leaves) if len(leaves) > 1 and len({r.mapping for r in leaves}) == 1 else None
+
+
+def _ramp_sum_bound(leaves: tuple, x: Range) -> Optional[Range]:
+    """The range of summed linear ramps (``leaves``) over their input's range
+    ``x``: per input channel their sum is piecewise linear, so it lies
+    between its values at the input range's ends and at the breakpoints
+    inside; the channels' parts add.  (Each ramp's range alone adds as if
+    the ramps were independent: sin's ramps each rise to 1 and back, their
+    sum never passes 1.)  A few float32 units of slack per ramp cover the
+    bake's rounding.  None where a point is not finite or out of order."""
+    import numpy as np
+    by_channel: dict = {}
+    for r in leaves:
+        pos = [p.pos for p in r.points]
+        if not all(math.isfinite(c) for p in r.points for c in (p.pos, *p.rgb)) \
+                or any(a >= b for a, b in zip(pos, pos[1:])):
+            return None
+        by_channel.setdefault(int(r.channel), []).append(r)
+    lo, hi, nan = [0.0] * 3, [0.0] * 3, False
+    for c, ramps in by_channel.items():
+        v = x.channels[c]
+        nan = nan or v.may_nan
+        if v.empty:
+            continue
+        if not v.bounded:
+            return None
+        xs = np.array(sorted({v.lo, v.hi} | {p.pos for r in ramps for p in r.points if v.lo < p.pos < v.hi}))
+        for j in range(3):
+            total = sum(np.interp(xs, [p.pos for p in r.points], [p.rgb[j] for p in r.points]) for r in ramps)
+            slack = 2.0 ** -20 * sum(max(abs(p.rgb[j]) for p in r.points) for r in ramps)
+            lo[j] += float(np.min(total)) - slack
+            hi[j] += float(np.max(total)) + slack
+    return Range(tuple(Interval(a, b, nan) for a, b in zip(lo, hi)))
+
+
 # --------------------------------------------------------------------------- the pass
 
-def _fragment_range(frag: Fragment, fid: int, ns: IntervalMath, got: Mapping[int, Range], context) -> Range:
-    r = _meaning_range(frag, fid, ns, got, context)
+def _fragment_range(frag: Fragment, fid: int, ns: IntervalMath, got: Mapping[int, Range], context,
+                    leaves: Optional[tuple] = None) -> Range:
+    r = _meaning_range(frag, fid, ns, got, context, leaves)
     return Range(tuple(float32_safe(c) for c in r.channels))
 
 
-def _meaning_range(frag: Fragment, fid: int, ns: IntervalMath, got: Mapping[int, Range], context) -> Range:
+def _meaning_range(frag: Fragment, fid: int, ns: IntervalMath, got: Mapping[int, Range], context,
+                   leaves: Optional[tuple] = None) -> Range:
     values: dict = {}
 
     def link_value(ref) -> tuple:
@@ -320,18 +384,23 @@ def _meaning_range(frag: Fragment, fid: int, ns: IntervalMath, got: Mapping[int,
     if isinstance(frag, Texture):
         narrow = _texture_bound(frag, ns.scene, link_range(frag.mapping) if frag.mapping is not None
                                 else Range.of(*(Interval.point(c) for c in BLACK)))
+    elif leaves is not None:
+        narrow = _ramp_sum_bound(leaves, link_range(leaves[0].mapping))
     if narrow is not None:
         result = Range(tuple(a.intersect(b) for a, b in zip(result.channels, narrow.channels)))
     return result
 
 
-def _memo_key(frag: Fragment, fid: int, got: Mapping[int, Range]) -> tuple:
+def _memo_key(frag: Fragment, fid: int, got: Mapping[int, Range], leaves: Optional[tuple]) -> tuple:
     """What a fragment's range depends on: what it computes, its inputs'
-    ranges, which of its links name one input (x * x), and for an
-    alternative, which it is (a scene chooses per fragment)."""
+    ranges, which of its links name one input (x * x), for an alternative,
+    which it is (a scene chooses per fragment), and for summed ramps, the
+    ramps and their input's range."""
     refs = [getattr(frag, name) for name in link_fields(frag)]
+    summed = None if leaves is None else (tuple(fragment_key(r) for r in leaves),
+                                          got.get(leaves[0].mapping, UNBOUNDED))
     return (fragment_key(frag), tuple(got.get(r, UNBOUNDED) if r is not None else None for r in refs),
-            tuple(refs.index(r) for r in refs), (fid, frag.name) if isinstance(frag, Alternative) else None)
+            tuple(refs.index(r) for r in refs), (fid, frag.name) if isinstance(frag, Alternative) else None, summed)
 
 
 class RangeAnalysis:
@@ -360,9 +429,10 @@ class RangeAnalysis:
             frag = fragments[fid]
             if not isinstance(frag, Fragment) or isinstance(frag, Output):
                 continue
-            key = _memo_key(frag, fid, self._got)
+            leaves = ramp_sum_leaves(frag, fragments)
+            key = _memo_key(frag, fid, self._got, leaves)
             if key not in self._known:
-                self._known[key] = _fragment_range(frag, fid, self._ns, self._got, self.context)
+                self._known[key] = _fragment_range(frag, fid, self._ns, self._got, self.context, leaves)
             self._got[fid] = self._known[key]
             self._of[fid] = frag
 
