@@ -77,6 +77,9 @@ def test_animation_frames_are_the_still_at_each_time(tmp_path):
     (("-o", "x.png", "--animate", "0:1"), "a .gif"),
     (("-o", "x.gif", "--animate", "1:0"), "START < END"),
     (("-o", "x.gif", "--animate", "soon"), "START:END"),
+    (("-o", "x.gif", "--animate", "0:5e-324"), "a GIF shows a frame for 0.01 to 655.35 s"),
+    (("-o", "x.gif", "--animate", "0:1e-300"), "a GIF shows a frame for 0.01 to 655.35 s"),
+    (("-o", "x.gif", "--animate", "-1e308:1e308"), "shows each for inf s"),
 ])
 def test_bad_animation_requests_are_usage_errors(tmp_path, args, words):
     args = tuple(str(tmp_path / a) if a.startswith("x.") else a for a in args)

@@ -85,6 +85,11 @@ PRECISIONS = {"float32": np.float32, "float64": np.float64}
 CUTAWAY = ("auto", "always", "never")
 
 
+#: How long a GIF can show one frame, in seconds: its delay is 16 bits of
+#: centiseconds.  (Frames play in real time, so this bounds a range's frame.)
+GIF_FRAME_SECONDS = (0.01, 655.35)
+
+
 @dataclass(frozen=True)
 class TimeRange:
     """An animated preview: ``frames`` frames at start + i (end - start) / frames
@@ -103,6 +108,12 @@ class TimeRange:
             bad.append(f"an animation has 1 to {MAX_FRAMES} frames, not {self.frames}")
         if not (math.isfinite(self.start) and math.isfinite(self.end) and self.end > self.start):
             bad.append(f"the time range {self.start:g}:{self.end:g} must run forwards between finite times")
+        elif 1 <= self.frames and not (GIF_FRAME_SECONDS[0] <= (self.end - self.start) / self.frames
+                                       <= GIF_FRAME_SECONDS[1]):
+            bad.append(f"the time range {self.start:g}:{self.end:g} in {self.frames} frames shows each for "
+                       f"{(self.end - self.start) / self.frames:g} s, and a GIF shows a frame for "
+                       f"{GIF_FRAME_SECONDS[0]:g} to {GIF_FRAME_SECONDS[1]:g} s (its delay is 16 bits of "
+                       "centiseconds): change the range or --frames")
         return bad
 
 
