@@ -30,6 +30,7 @@ from matc import limits
 from matc.backends.glsl import emit_glsl
 from matc.backends.wire import EncodeError, encode_material
 from matc.cli import cli
+from matc.runtime.bake import sample_mean
 from matc.runtime.context import BakeContext
 from matc.runtime.evaluate import evaluate
 from matc.ir.fragments import (Blender, BlendType, Clamp, Color, Geometry, Material, Matrix, Output, Program,
@@ -366,6 +367,26 @@ def test_out_of_range_options_are_usage_errors(mat_file, tmp_path, command, args
     errors = [line for line in r.output.splitlines() if "rror" in line]
     assert len(errors) == 1 and len(errors[0]) < 400, r.output
     assert not any(p.name.startswith(("o.", ".o.")) for p in tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("dtype, big", [(np.float64, 1e308), (np.float32, np.float32(3e38))])
+def test_the_mean_of_equal_samples_is_that_sample_even_past_the_largest_sum(dtype, big):
+    vals = np.array([[big] * 4, [-big] * 4, [INF] * 4, [INF, -INF, 1.0, 1.0], [5e-324] * 4, [1.0, 2.0, 3.0, 4.0]],
+                    dtype=dtype)
+    got = sample_mean(vals, 1, dtype)
+    assert got.dtype == dtype and list(got[:3]) == [big, -big, INF] and math.isnan(got[3])
+    assert got[4] == vals[4, 0] and got[5] == 2.5
+
+
+@pytest.mark.parametrize("samples", ["1", "4", "auto"])
+def test_a_supersampled_constant_infinity_stays_infinite(tmp_path, samples):
+    src = tmp_path / "k.mat"
+    src.write_text('material m {\n    output displacement(front: geometry("k", "k", "k"))\n}\n')
+    out = tmp_path / "k.exr"
+    r = CliRunner().invoke(cli, ["bake", str(src), "-o", str(out), "--label", "displacement", "--size", "4",
+                                 "--layer", "k=1e308,1e308,-1e308", "--precision", "float64", "--samples", samples])
+    assert r.exit_code == 0, r.output
+    assert "constant (inf)" in r.output
 
 
 @pytest.mark.parametrize("args", [["--samples", str(limits.MAX_SAMPLES), "--size", "16x2"],

@@ -149,8 +149,26 @@ def box_filter(vals: np.ndarray, settings: BakeSettings, rows: tuple[int, int]) 
     n = rows[1] - rows[0]
     if settings.samples == 1:
         return vals.reshape(n, settings.width, -1)
+    return sample_mean(vals.reshape(n, settings.width, settings.samples, -1), 2, settings.dtype)
+
+
+def sample_mean(vals: np.ndarray, axis, dtype) -> np.ndarray:
+    """The mean of each pixel's samples (over ``axis``, an int or a tuple) in
+    ``dtype``, as every engine box-filters: their sum over their count, but
+    where that sum overflows and the samples are finite (four samples of
+    1e308, or of 3e38 in float32), the sum of each over the count, which
+    cannot; so equal samples average to themselves, and equal infinities to
+    that infinity, never NaN from inf - inf."""
+    dtype = np.dtype(dtype).type
     with np.errstate(all="ignore"):
-        return vals.reshape(n, settings.width, settings.samples, -1).mean(axis=2, dtype=settings.dtype)
+        mean = vals.mean(axis=axis, dtype=dtype)
+        over = ~np.isfinite(mean)
+        if over.any():
+            axes = (axis,) if isinstance(axis, int) else axis
+            count = dtype(np.prod([vals.shape[a] for a in axes]))
+            scaled = (vals / count).sum(axis=axis, dtype=dtype)
+            mean = np.where(over & np.isfinite(vals).all(axis=axis), scaled, mean)
+    return mean
 
 
 def numpy_engine(material: Material, settings: BakeSettings, context: BakeContext,

@@ -28,7 +28,7 @@ import numpy as np
 
 from matc.diagnostics import MatcError, diag
 from matc.runtime.bake import (BAND_POINTS, BakeSettings, StartedEngine, _Behind, bake_bands, box_filter,
-                               evaluate_tiled)
+                               evaluate_tiled, sample_mean)
 from matc.runtime.image_files import Encoding, ImageWriter, choose_encoding, file_kind, metadata
 from matc.runtime.evaluate import plane_points, sample_offsets, surface_points
 from matc.runtime.maps import MapOptions, SetPlan
@@ -81,8 +81,8 @@ def normal_from_corners(h: np.ndarray, settings: BakeSettings, options: MapOptio
         dhdv = (down[:-1] - down[1:]) / (dt.type(2.0) * dv)
         if k > 1:
             rows, width = dhdu.shape[0] // k, settings.width
-            dhdu = dhdu.reshape(rows, k, width, k).mean(axis=(1, 3), dtype=dt)
-            dhdv = dhdv.reshape(rows, k, width, k).mean(axis=(1, 3), dtype=dt)
+            dhdu = sample_mean(dhdu.reshape(rows, k, width, k), (1, 3), dt)
+            dhdv = sample_mean(dhdv.reshape(rows, k, width, k), (1, 3), dt)
         s = dt.type(options.normal_strength)
         x, y = -s * dhdu, -s * dhdv
         if options.normal_convention == "directx":

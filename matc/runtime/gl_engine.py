@@ -450,8 +450,8 @@ class _PointBands:
         n = rows[1] - rows[0]
         if s.samples == 1:
             return vals.reshape(n, s.width, 3)
-        with np.errstate(all="ignore"):
-            return vals.reshape(n, s.width, s.samples, 3).mean(axis=2, dtype=np.float32)
+        from matc.runtime.bake import sample_mean
+        return sample_mean(vals.reshape(n, s.width, s.samples, 3), 2, np.float32)
 
     def close(self):
         self.shader.close()

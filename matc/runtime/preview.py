@@ -337,6 +337,7 @@ def render(material: Material, settings: PreviewSettings = PreviewSettings(),
            context: Optional[BakeContext] = None) -> np.ndarray:
     """The preview's linear colour, (height, width, 3) float64; NaN pixels are NAN_COLOR.
     Raises MatcError for what the context lacks (E700/E703) or a missing output (E701)."""
+    from matc.runtime.bake import sample_mean
     from matc.runtime.evaluate import check_context
     settings.check()
     context = preview_context(context)
@@ -377,7 +378,7 @@ def render(material: Material, settings: PreviewSettings = PreviewSettings(),
                 for fid, frag in swapped.items():
                     pts[f"layer:{_layer_name(fid)}"] = behind(frag, pts, side, context).astype(dt)
                 col[sel] = evaluate(m, settings.output, side, points=pts, context=context, dtype=dt)
-            px = col.reshape(y1 - y0, size, k2, 3).mean(axis=2)
+            px = sample_mean(col.reshape(y1 - y0, size, k2, 3), 2, col.dtype)
             out[y0:y1] = np.where(np.isnan(px).any(axis=2, keepdims=True), np.asarray(NAN_COLOR), px)
     return out
 

@@ -139,7 +139,7 @@ def probe_pixels(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
 def probe(material, settings, context, samples: int, pixels, root: Optional[int] = None) -> np.ndarray:
     """The probe pixels baked at ``samples``, in the file's channels, flat
     (``root``: that fragment's colour instead of the settings' output)."""
-    from matc.runtime.bake import BAND_POINTS, to_channels
+    from matc.runtime.bake import BAND_POINTS, sample_mean, to_channels
     from matc.runtime.evaluate import evaluate, evaluate_roots, plane_points
     cols, rows = pixels
     step = max(1, BAND_POINTS // samples)
@@ -152,8 +152,7 @@ def probe(material, settings, context, samples: int, pixels, root: Optional[int]
                             dtype=settings.dtype)
         else:
             vals = evaluate_roots(material, [root], points=pts, context=context, dtype=settings.dtype)[0]
-        with np.errstate(all="ignore"):
-            px = vals.reshape(1, -1, samples, 3).mean(axis=2, dtype=settings.dtype)
+        px = sample_mean(vals.reshape(1, -1, samples, 3), 2, settings.dtype)
         out.append((to_channels(px, settings) if root is None else px).reshape(-1))
     return np.concatenate(out)
 
