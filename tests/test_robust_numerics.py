@@ -378,13 +378,17 @@ def test_the_mean_of_equal_samples_is_that_sample_even_past_the_largest_sum(dtyp
     assert got[4] == vals[4, 0] and got[5] == 2.5
 
 
-@pytest.mark.parametrize("samples", ["1", "4", "auto"])
-def test_a_supersampled_constant_infinity_stays_infinite(tmp_path, samples):
+@pytest.mark.parametrize("samples, engine", [("1", "numpy"), ("4", "numpy"), ("auto", "numpy"), ("4", "gl")])
+def test_a_supersampled_constant_infinity_stays_infinite(tmp_path, samples, engine):
+    if engine == "gl":
+        require_gl()
     src = tmp_path / "k.mat"
     src.write_text('material m {\n    output displacement(front: geometry("k", "k", "k"))\n}\n')
     out = tmp_path / "k.exr"
+    big, precision = ("1e308", "float64") if engine == "numpy" else ("3e38", "float32")
     r = CliRunner().invoke(cli, ["bake", str(src), "-o", str(out), "--label", "displacement", "--size", "4",
-                                 "--layer", "k=1e308,1e308,-1e308", "--precision", "float64", "--samples", samples])
+                                 "--layer", f"k={big},{big},-{big}", "--precision", precision, "--samples", samples,
+                                 "--engine", engine])
     assert r.exit_code == 0, r.output
     assert "constant (inf)" in r.output
 
