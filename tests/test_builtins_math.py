@@ -435,7 +435,7 @@ def test_ramps_past_the_fragment_limit_are_e209():
                                          (fit.cos_curve(), -0.5, 0.5), (fit.cos_curve(), 1.0, 2.0),
                                          (fit.pow_curve(0.1), 0.0, 1.0), (fit.pow_curve(7.5), 0.5, 3.0),
                                          (fit.pow_curve(-1.5), 1.0, 2.0), (fit.pow_curve(2.2), 0.0, 1.0)])
-@pytest.mark.parametrize("target", [1e-2, 1e-3, 1e-4])
+@pytest.mark.parametrize("target", [0.9, 0.3, 1e-2, 1e-3, 1e-4])
 def test_the_points_claimed_before_fitting_are_no_more_than_the_fit_needs(curve, lo, hi, target):
     try:
         needed = len(fit.fit(curve, lo, hi, target, 2000))

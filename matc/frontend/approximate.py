@@ -167,7 +167,8 @@ def fit_channel(func: str, k: tuple, lo: float, hi: float, target: float) -> Low
     # Refused before any fitting where the curve alone says the ramps cannot
     # hold it; and the fitting stops as soon as they cannot: either way the
     # work is bounded whatever the range and the target.
-    at_least = min(curve.min_points(lo, hi, target), fit.float_count(lo, hi))
+    # (every segment the fit makes is within the tolerance it aims at, below the target)
+    at_least = min(curve.min_points(lo, hi, target * fit.AIM), fit.float_count(lo, hi))
     if func in APPROXIMATED and at_least > MAX_POINTS_PER_CALL:
         raise _too_many(lo, hi, target, at_least)
     if func in APPROXIMATED and _rounding(((lo, float(np.max(np.abs(ends)))),)) > target:

@@ -146,12 +146,15 @@ def _wave_points(phase: float):
     factor 2.  And a fit's segment is about sqrt(8 error / |f''|) long, so
     it needs about the integral of sqrt(|f''| / (8 error)); three quarters of
     that are claimed (the tests check both against the fit).  Past an error
-    of 0.01 no bound is claimed: chords can be long."""
+    of 0.01 only this: under an error of 1 no chord spans 4 pi (it would hold
+    x, x + pi and x + 2 pi with the curve at 1, -1 and 1, and a line cannot
+    come within 1 of all three); from 1 on, none (a chord of [0, 2 pi k] is
+    within 1)."""
     def points(lo: float, hi: float, error: float) -> float:
-        if error > 0.01:
-            return 0.0
         if not math.isfinite(hi - lo):
-            return math.inf
+            return math.inf if error < 1.0 else 0.0
+        if error > 0.01:
+            return (hi - lo) / (4.0 * math.pi) if error < 1.0 else 0.0
         chords = (hi - lo) / (250.0 * error) ** (1.0 / 3.0)
         return max(chords, 0.75 * _root_sin_integral(lo + phase, hi + phase) / math.sqrt(8.0 * error))
     return points
