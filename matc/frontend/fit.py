@@ -7,7 +7,11 @@ samples bounds the error between them), and its jumps (a jump at ``d`` is
 two consecutive floats, ``prev(d)`` and ``d``, so no input falls between).
 
 ``fit`` picks breakpoints greedily: each segment is as long as it can be
-with its error bound within the tolerance.  ``chain_points`` cuts the
+with its error bound within the tolerance, its end found among many tried
+at once (``_chord_errors``: numpy's cost is per operation), and it stops
+as soon as it passes the breakpoints its caller can use; a curve's
+``min_points`` bounds from below what any fit needs, so that a hopeless
+range is refused before fitting.  ``chain_points`` cuts the
 breakpoints into ramps of at most RAMP_MAX_POINTS that are summed: each
 ramp starts at the breakpoint the one before ends at and holds the values
 less the value at its first breakpoint, so outside its span it adds 0 below and its whole rise
@@ -295,6 +299,8 @@ def error_bound(curve: Curve, a: float, b: float, approx: Callable) -> float:
 
 
 def _chord_error(curve: Curve, a: float, b: float) -> float:
+    """The error bound of the chord over [a, b]: what _chord_errors computes
+    for many ends at once (the tests hold it to this)."""
     fa, fb = curve.f(np.float64(a)), curve.f(np.float64(b))
     return error_bound(curve, a, b, lambda x: fa + (x - a) * ((fb - fa) / (b - a)))
 
