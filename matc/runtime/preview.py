@@ -85,6 +85,11 @@ PRECISIONS = {"float32": np.float32, "float64": np.float64}
 CUTAWAY = ("auto", "always", "never")
 
 
+#: How long a GIF can show one frame, in seconds: its delay is 16 bits of
+#: centiseconds.  (Frames play in real time, so this bounds a range's frame.)
+GIF_FRAME_SECONDS = (0.01, 655.35)
+
+
 @dataclass(frozen=True)
 class TimeRange:
     """An animated preview: ``frames`` frames at start + i (end - start) / frames
@@ -103,6 +108,12 @@ class TimeRange:
             bad.append(f"an animation has 1 to {MAX_FRAMES} frames, not {self.frames}")
         if not (math.isfinite(self.start) and math.isfinite(self.end) and self.end > self.start):
             bad.append(f"the time range {self.start:g}:{self.end:g} must run forwards between finite times")
+        elif 1 <= self.frames and not (GIF_FRAME_SECONDS[0] <= (self.end - self.start) / self.frames
+                                       <= GIF_FRAME_SECONDS[1]):
+            bad.append(f"the time range {self.start:g}:{self.end:g} in {self.frames} frames shows each for "
+                       f"{(self.end - self.start) / self.frames:g} s, and a GIF shows a frame for "
+                       f"{GIF_FRAME_SECONDS[0]:g} to {GIF_FRAME_SECONDS[1]:g} s (its delay is 16 bits of "
+                       "centiseconds): change the range or --frames")
         return bad
 
 
@@ -326,6 +337,7 @@ def render(material: Material, settings: PreviewSettings = PreviewSettings(),
            context: Optional[BakeContext] = None) -> np.ndarray:
     """The preview's linear colour, (height, width, 3) float64; NaN pixels are NAN_COLOR.
     Raises MatcError for what the context lacks (E700/E703) or a missing output (E701)."""
+    from matc.runtime.bake import sample_mean
     from matc.runtime.evaluate import check_context
     settings.check()
     context = preview_context(context)
@@ -366,7 +378,7 @@ def render(material: Material, settings: PreviewSettings = PreviewSettings(),
                 for fid, frag in swapped.items():
                     pts[f"layer:{_layer_name(fid)}"] = behind(frag, pts, side, context).astype(dt)
                 col[sel] = evaluate(m, settings.output, side, points=pts, context=context, dtype=dt)
-            px = col.reshape(y1 - y0, size, k2, 3).mean(axis=2)
+            px = sample_mean(col.reshape(y1 - y0, size, k2, 3), 2, col.dtype)
             out[y0:y1] = np.where(np.isnan(px).any(axis=2, keepdims=True), np.asarray(NAN_COLOR), px)
     return out
 
