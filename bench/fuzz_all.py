@@ -194,6 +194,7 @@ class Case:
     warmup: tuple = ()                              # command lines run first, unwatched (a cache to fill)
     cache_seed: int | None = None                   # mutate what the warm-up left in $MATC_CACHE_DIR
     again: bool = False                             # run twice: the second run must change nothing
+    allowance: float = 0.0                          # seconds on top of the timeout (making a deep tree)
 
 
 def _material_command(rng: random.Random, path: str, kind: str) -> tuple[list, tuple, bool]:
@@ -847,7 +848,7 @@ def worker(conn, reader: str, seed: int, start: int, stop: int, scratch: str, me
     os.chdir(case_dir)
     for i in range(start, stop):
         case = make_case(reader, seed, i, seeds)
-        conn.send(("start", i, sum(len(d) for d in case.files.values()) + len(case.stdin or b"")))
+        conn.send(("start", i, sum(len(d) for d in case.files.values()) + len(case.stdin or b""), case.allowance))
         try:
             found = execute(case, case_dir)
         except MemoryError:
@@ -938,7 +939,7 @@ def run_reader(reader: str, seed: int, count: int, budget: float | None, timeout
                 i = (current if current is not None else i) + 1
                 break
             if msg[0] == "start":
-                current, allowance = msg[1], timeout + SECONDS_PER_MIB * msg[2] / (1 << 20)
+                current, allowance = msg[1], timeout + SECONDS_PER_MIB * msg[2] / (1 << 20) + msg[3]
             elif msg[0] == "done":
                 _, idx, found, small = msg
                 tally.cases[reader] += 1

@@ -183,7 +183,8 @@ def gen_config_case(rng: random.Random, index: int):
     if rng.random() < 0.3:
         argv += rng.choice((["--approx-error", rng.choice(("1e-300", "0", "nan", "9" * 400, "0.01", "-1"))],
                             ["--ignore", "W401"], ["--select", "ALL"], ["--isolated"], ["--fail-on", "never"]))
-    return Case("config", index, argv, files, b"", outputs, True, f"proj/{name}")
+    # a tree 1,100 folders deep takes seconds to make, walk twice and clear on a loaded machine
+    return Case("config", index, argv, files, b"", outputs, True, f"proj/{name}", allowance=deep.count("/") / 50)
 
 # --------------------------------------------------------------------------- cache entries
 
