@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Optional, Sequence
 from matc.compiler import compile_paths, emit, lint_inputs
 from matc.diagnostics import MatcError, Outcome, exit_status
 from matc.display import display, display_path
-from matc.system.inputs import Source, read_text, source_name
+from matc.system.inputs import Source, read_text, source_name, split_bom
 from matc.ir.fragments import Program
 
 __all__ = ["Source", "ContextOptions", "exit_status", "compile", "lint", "fmt", "import_", "bake_texture",
@@ -216,14 +216,15 @@ def fmt(source) -> Formatted:
     if kind not in (None, "mat"):
         # Not read as source: a 2 MB VML file is 2 million "unexpected character"s.
         return _not_source(name, kind)
-    text, errors = read_text(source)
-    if text is None:
+    original, errors = read_text(source, keep_bom=True)
+    if original is None:
         return Formatted(name, diagnostics=errors)
+    bom, text = split_bom(original)      # a byte-order mark is kept as it was
     head = text.lstrip()[:1]
     if kind is None and head in ("<", "{"):     # another extension, or stdin: VML or JSON by content
         return _not_source(name, "vml" if head == "<" else "json")
     remember_source(name, text)
     try:
-        return Formatted(name, text, format_source(text, name))
+        return Formatted(name, original, bom + format_source(text, name))
     except MatcError as e:
-        return Formatted(name, text, diagnostics=list(e.diagnostics))
+        return Formatted(name, original, diagnostics=list(e.diagnostics))

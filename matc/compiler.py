@@ -242,16 +242,13 @@ def _pre_read(p, kind) -> Optional[bytes]:
 
 def _text_of(name: str, kind: Optional[str], data: Optional[bytes]) -> tuple[Optional[str], Optional[str]]:
     """(the kind an input is read as, its text when that is matc source or JSON)."""
-    from matc.system.inputs import TEXT_KINDS, sniff
+    from matc.system.inputs import TEXT_KINDS, decode_text, sniff
     if data is None:
         return kind, None
     kind = kind or sniff(name, data)
     if kind not in TEXT_KINDS:
         return kind, None
-    try:
-        return kind, data.decode("utf-8")
-    except UnicodeDecodeError:
-        return kind, None
+    return kind, decode_text(data, name)[0]     # as read_input reads it: positions agree
 
 
 def lint_paths(paths: Sequence, *, kind: Optional[str] = None, scene=None) -> list[Diagnostic]:

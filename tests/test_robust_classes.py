@@ -87,7 +87,12 @@ def _dir(tmp):
 
 
 def _fifo(tmp):
-    return "pipe.mat" if rs.make_fifo(tmp / "pipe.mat") else None
+    """A FIFO whose writer comes later: read as cat reads it (a FIFO with no
+    writer is waited for until a signal: test_robust_inputs.py)."""
+    if not rs.make_fifo(tmp / "pipe.mat"):
+        return None
+    _write_later(tmp / "pipe.mat", rs.GOOD_MAT.encode())
+    return "pipe.mat"
 
 
 def _null_device(tmp):
@@ -137,29 +142,30 @@ def _controls(tmp):
 
 #: name -> (maker, must the command refuse it)
 HOSTILE_INPUTS = {
-    "directory": (_dir, True), "fifo-no-writer": (_fifo, True), "char-device-null": (_null_device, True),
+    "directory": (_dir, True), "fifo-with-writer": (_fifo, False), "char-device-null": (_null_device, True),
     "char-device-zero": (_zero_device, True), "symlink-to-proc-environ": (_environ_link, True),
     "proc-self-environ": (_environ, True), "empty": (_empty, False), "past-max-text-bytes": (_huge, True),
     "non-utf8-name": (_bad_name, False), "control-characters": (_controls, False),
 }
 
 
-def _unblock_fifo_later(path: Path, after: float):
-    """Open the FIFO for writing after ``after`` s, so a reader blocked on it
-    gets end of file instead of hanging the test; sets the event if it had to."""
-    had_to = threading.Event()
-
+def _write_later(path: Path, data: bytes):
+    """Write ``data`` into the FIFO once a reader has it open (for 10 s at most)."""
     def go():
-        time.sleep(after)
-        try:
-            fd = os.open(path, os.O_WRONLY | os.O_NONBLOCK)
-        except OSError:                     # nobody is reading it: nothing was blocked
+        for _ in range(200):
+            try:
+                fd = os.open(path, os.O_WRONLY | os.O_NONBLOCK)
+            except OSError:                 # ENXIO: nobody is reading it yet
+                time.sleep(0.05)
+                continue
+            os.set_blocking(fd, True)
+            try:
+                os.write(fd, data)
+            except OSError:
+                pass
+            os.close(fd)
             return
-        had_to.set()
-        os.close(fd)
-    t = threading.Thread(target=go, daemon=True)
-    t.start()
-    return had_to
+    threading.Thread(target=go, daemon=True).start()
 
 
 @pytest.mark.parametrize("hostile", list(HOSTILE_INPUTS))
@@ -172,13 +178,15 @@ def test_reading_a_hostile_input_keeps_every_promise(command, hostile, tmp_path)
     if path is None:
         pytest.skip(f"cannot make a {hostile} here")
     argv, outputs, text = _argv(command, path)
-    if hostile in ("directory", "fifo-no-writer", "char-device-null", "char-device-zero",
+    if hostile in ("directory", "char-device-null", "char-device-zero",
                    "symlink-to-proc-environ", "proc-self-environ", "past-max-text-bytes"):
         outputs = [o for o in outputs if o != path]       # fmt must not rewrite what is not a regular file
+    if hostile == "fifo-with-writer":    # the test's writer moves its times; it must stay a FIFO
+        outputs = [*outputs, path]
     before = rs.snapshot(tmp_path)
-    blocked = _unblock_fifo_later(tmp_path / path, 5.0) if hostile == "fifo-no-writer" else None
     run = forked(tmp_path, argv, memory=2 << 30)
-    assert not (blocked and blocked.is_set()), f"{argv}: blocked reading a FIFO that has no writer"
+    if hostile == "fifo-with-writer":
+        assert stat.S_ISFIFO((tmp_path / path).lstat().st_mode), f"{argv}: the FIFO was replaced"
     assert_kept(run, text_stdout=text, names=(path, os.path.basename(path)), refuse=refuse)
     assert not rs.touched(before, rs.snapshot(tmp_path), outputs)
 

@@ -4,10 +4,13 @@ exit status, never a hang, a traceback or a file read that should not be."""
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import stat
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -51,11 +54,94 @@ def _fifo(tmp_path) -> Path:
     return p
 
 
+GOOD_SOURCE = b"material m {\n    output color(front: 1)\n}\n"     # in fmt's layout: fmt changes nothing
+
+
+def _write_later(path: Path, data: bytes, after: float = 0.3) -> threading.Thread:
+    """Write ``data`` into the FIFO ``path`` once a reader has it open."""
+    def go():
+        time.sleep(after)
+        for _ in range(200):
+            try:
+                fd = os.open(path, os.O_WRONLY | os.O_NONBLOCK)
+            except OSError:             # ENXIO: no reader yet
+                time.sleep(0.05)
+                continue
+            os.set_blocking(fd, True)
+            try:
+                os.write(fd, data)
+            except OSError:             # the reader stopped reading (past its limit)
+                pass
+            os.close(fd)
+            return
+    t = threading.Thread(target=go, daemon=True)
+    t.start()
+    return t
+
+
 @pytest.mark.parametrize("cmd", COMMANDS)
-def test_a_fifo_without_a_writer_is_refused_not_waited_for(tmp_path, cmd):
-    r = matc(cmd, _fifo(tmp_path))
-    assert r.returncode == 2
-    assert "FIFO" in one_line_e112(r)
+def test_a_fifo_named_on_the_command_line_is_read_as_cat_reads_it(tmp_path, cmd):
+    """The writer comes later: matc waits for it, as cat does."""
+    fifo = _fifo(tmp_path)
+    _write_later(fifo, GOOD_SOURCE)
+    r = matc(cmd, fifo, timeout=30)
+    assert r.returncode == 0, r.stdout.decode() + r.stderr.decode()
+    assert b"FIFO" not in r.stdout + r.stderr
+
+
+@pytest.mark.skipif(not os.path.isdir("/dev/fd"), reason="no /dev/fd here")
+def test_a_process_substitution_is_read():
+    """``matc lint <(git show HEAD:a.mat)``: the shell passes /dev/fd/N, a pipe."""
+    rfd, wfd = os.pipe()
+    os.write(wfd, b"material m { output color(front: colr(1)) }\n")
+    os.close(wfd)
+    env = {k: v for k, v in os.environ.items() if k not in ("MATC_DEBUG", "MATC_PATH")}
+    env["PYTHONPATH"] = str(ROOT)
+    try:
+        r = subprocess.run([sys.executable, "-m", "matc", "lint", f"/dev/fd/{rfd}"], pass_fds=(rfd,),
+                           capture_output=True, cwd=ROOT, env=env, timeout=60)
+    finally:
+        os.close(rfd)
+    assert r.returncode == 1 and b"[E106]" in r.stdout and f"/dev/fd/{rfd}:1:".encode() in r.stdout, r.stdout
+
+
+def test_a_fifo_without_a_writer_waits_and_sigint_ends_the_wait(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("MATC_DEBUG", "MATC_PATH")}
+    env["PYTHONPATH"] = str(ROOT)
+    p = subprocess.Popen([sys.executable, "-m", "matc", "lint", str(_fifo(tmp_path))], cwd=ROOT, env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        time.sleep(2)
+        assert p.poll() is None, "a FIFO with no writer is waited for, as cat waits"
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=20)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 130 and b"Traceback" not in err, err
+
+
+def test_a_pipe_is_read_at_most_to_the_limit(tmp_path):
+    fifo = _fifo(tmp_path)
+    _write_later(fifo, b"#" * 4096, after=0.1)
+    with pytest.raises(ReadError, match="larger than"):
+        read_file(str(fifo), 100, pipes=True)
+
+
+def test_a_pipe_is_read_once_however_often_a_command_reads_it(tmp_path):
+    """bake reads a VML input's bitmaps apart from its materials."""
+    fifo = _fifo(tmp_path)
+    _write_later(fifo, GOOD_SOURCE, after=0.1)
+    assert inputs.read_source(str(fifo)) == GOOD_SOURCE
+    assert inputs.read_source(str(fifo)) == GOOD_SOURCE      # a second open would wait for a writer
+
+
+def test_only_command_line_inputs_may_be_pipes(tmp_path):
+    """Imports, scenes and bitmaps stay regular files only (see below), and
+    so does read_file unless asked: a FIFO there is refused, never waited for."""
+    with pytest.raises(ReadError, match="FIFO"):
+        read_file(str(_fifo(tmp_path)))
 
 
 @pytest.mark.parametrize("cmd", [c for c in COMMANDS if c != "lint"])     # lint walks it: test_lint_walk.py
@@ -102,11 +188,20 @@ def test_a_socket_is_refused(tmp_path):
         s.close()
 
 
-def test_a_symlink_to_a_fifo_is_refused(tmp_path):
+def test_a_symlink_to_a_fifo_is_read_like_the_fifo(tmp_path):
     link = tmp_path / "link.mat"
     link.symlink_to(_fifo(tmp_path))
-    r = matc("lint", link)
-    assert r.returncode == 2 and "FIFO" in one_line_e112(r)
+    _write_later(tmp_path / "pipe.mat", GOOD_SOURCE)
+    r = matc("lint", link, timeout=30)
+    assert r.returncode == 0, r.stdout
+
+
+@pytest.mark.parametrize("dev", ["/dev/zero", "/dev/urandom"])
+def test_endless_devices_are_still_refused(dev):
+    if not os.path.exists(dev):
+        pytest.skip(f"no {dev}")
+    r = matc("lint", dev)
+    assert r.returncode == 2 and "character device" in one_line_e112(r)
 
 
 def test_standard_input_may_be_a_pipe():
@@ -411,3 +506,58 @@ def test_fmt_refuses_vml_or_json_content_under_another_name(tmp_path):
     assert r.returncode == 2 and "is VML" in r.stderr.decode()
     r = matc("fmt", "-", input=b'  {"format": "matc-graph"}')
     assert r.returncode == 2 and "is matc JSON" in r.stderr.decode()
+
+
+# --------------------------------------------------------------------------- byte-order marks
+
+BOM = b"\xef\xbb\xbf"
+_ONE_LINE_VML = ('<?xml version="1.0"?><vml version="1.0"><node-material id="n3" name="m"><fragments>'
+                 '<fragment-output id="f0"><label>colr</label></fragment-output></fragments></node-material></vml>\n')
+#: name -> a file whose finding (W405, the label "colr") is on line 1, so a
+#: byte-order mark counted as a character would move its column.
+BOM_CASES = {
+    "a.mat": "material m { output colr(front: 1) }\n",
+    "a.vml": _ONE_LINE_VML,
+}
+
+
+@pytest.mark.parametrize("name", list(BOM_CASES))
+def test_a_byte_order_mark_is_skipped_and_positions_stay_right(tmp_path, name):
+    """Windows editors save one; line 1 column 1 is the character after it."""
+    plain, marked = tmp_path / "plain" / name, tmp_path / "marked" / name
+    for path, head in ((plain, b""), (marked, BOM)):
+        path.parent.mkdir()
+        path.write_bytes(head + BOM_CASES[name].encode())
+    got = [[(d.code, d.span.line, d.span.col) for d in lint_paths([str(p)])] for p in (plain, marked)]
+    assert got[1] == got[0] and got[0][0][:2] == ("W405", 1), got
+
+
+def test_a_byte_order_mark_in_json_standard_input_is_sniffed_as_json():
+    from matc.api import compile as compile_
+    doc = compile_(inputs.Source("material m { output color(front: 1) }\n", "m.mat"), target="json").output
+    r = matc("lint", "-", input=BOM + doc)
+    assert r.returncode == 0, r.stdout
+    assert inputs.sniff("-", BOM + b'{"format": "matc-graph"}') == "json"
+
+
+def test_fmt_and_lint_fix_keep_a_byte_order_mark(tmp_path):
+    src = tmp_path / "a.mat"
+    src.write_bytes(BOM + b"material m {\noutput color(front: 1)\n}\n")
+    assert matc("fmt", "--check", src).returncode == 1
+    assert matc("fmt", src).returncode == 0
+    assert src.read_bytes() == BOM + GOOD_SOURCE
+    assert matc("fmt", "--check", src).returncode == 0
+
+
+def test_a_byte_order_mark_in_a_scene_and_a_manifest_is_skipped(tmp_path):
+    from matc.build.manifest import read_manifest
+    from matc.diagnostics import MatcError
+    from matc.readers.scene import load_scene
+    scene = tmp_path / "s.json"
+    scene.write_bytes(BOM + b'{"bitmaps": {}}')
+    load_scene(str(scene))
+    manifest = tmp_path / "matc.toml"
+    manifest.write_bytes(BOM + b"[lint]\n")
+    with pytest.raises(MatcError) as e:      # read as TOML: it says what TOML lacks, not "not valid TOML"
+        read_manifest(str(manifest))
+    assert "no [build] table" in e.value.diagnostics[0].message

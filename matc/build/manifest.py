@@ -117,9 +117,9 @@ def _where(text: str, path: str, key: str, table_index: Optional[int]) -> Span:
 def read_manifest(path: str) -> Manifest:
     """The manifest at ``path`` (matc.toml or pyproject.toml), its targets
     expanded (MatcError E930 on any problem, all of them at once)."""
-    from matc.system.inputs import ReadError, read_file
+    from matc.system.inputs import ReadError, read_file, without_bom
     try:
-        data = read_file(path, 4 << 20)
+        data = without_bom(read_file(path, 4 << 20))
     except ReadError as e:
         raise MatcError([diag("E930", str(e))])
     try:

@@ -10,7 +10,7 @@ from matc import api
 from matc.diagnostics import MatcError
 from matc.display import display_path
 from matc.project.fixes import fix_source
-from matc.system.inputs import Source, read_text
+from matc.system.inputs import Source, read_text, split_bom
 
 
 def _lint_text(path: str, input_format):
@@ -26,11 +26,13 @@ def fix_files(files, *, show_diff: bool, input_format=None) -> tuple[bool, list]
     for path in files:
         if path == "-" or not str(path).endswith(".mat"):
             continue
-        text, errors = read_text(path)
+        text, errors = read_text(path, keep_bom=True)
         if text is None:
             trouble += errors
             continue
-        new, made = fix_source(text, path, _lint_text(path, input_format))
+        bom, body = split_bom(text)       # fixed as read (positions after it), written back with it
+        new, made = fix_source(body, path, _lint_text(path, input_format))
+        new = bom + new
         if new == text:
             continue
         changed = True

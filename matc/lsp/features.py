@@ -75,7 +75,7 @@ def _lines_of(path: str, here: str, lines: Lines) -> Lines:
     got = _OTHER_FILES.get(path)
     if got is None or got[0] != mtime:
         try:
-            got = _OTHER_FILES[path] = (mtime, Lines(Path(path).read_text(encoding="utf-8")))
+            got = _OTHER_FILES[path] = (mtime, Lines(Path(path).read_text(encoding="utf-8-sig")))  # -sig: a byte-order mark dropped
         except (OSError, UnicodeDecodeError):
             return Lines("")
     return got[1]
@@ -306,7 +306,7 @@ def from_disk(paths) -> Iterable[tuple[str, str]]:
     from matc.system.inputs import ReadError, read_file
     for path in paths:
         try:
-            yield path, read_file(path, 16 << 20).decode("utf-8")
+            yield path, read_file(path, 16 << 20).decode("utf-8-sig")
         except (ReadError, OSError, ValueError):
             continue
 

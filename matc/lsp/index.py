@@ -119,7 +119,7 @@ class _Imported:
         got = self.cache.get(key)
         if got is None or got[0] != mtime:
             try:
-                text = Path(key).read_text(encoding="utf-8")
+                text = Path(key).read_text(encoding="utf-8-sig")  # utf-8-sig: a byte-order mark dropped
             except (OSError, UnicodeDecodeError):
                 return None
             got = self.cache[key] = (mtime, parse(text, str(path))[0])

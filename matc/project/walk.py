@@ -5,7 +5,8 @@ Hidden files and directories (a name starting with ".") and what the
 configuration excludes (matc.project.config: ``exclude``, ``extend-exclude``,
 ``--exclude``; each directory by its own closest configuration) are skipped.
 Symbolic links to directories are not followed, so a walk never leaves the
-tree or loops; a symbolic link to a file is read like the file.  A file named
+tree or loops; a symbolic link to a file is read like the file.  Only regular files are
+read (a FIFO or a device found here is an E112, never waited on).  A file named
 on the command line is always read, excluded or not.
 """
 from __future__ import annotations
@@ -15,6 +16,7 @@ import os
 from matc.project.config import Configs
 from matc.diagnostics import diag
 from matc.display import display_path
+from matc.system.inputs import not_regular
 
 WALKED_SUFFIXES = (".mat", ".vml", ".json", ".bin")
 
@@ -46,5 +48,9 @@ def walk_dir(top: str, configs: Configs, errors: list) -> list[str]:
             if (name.startswith(".") or os.path.splitext(name)[1].lower() not in WALKED_SUFFIXES
                     or settings.excluded(path)):
                 continue
-            found.append(path)
+            refused = not_regular(path)     # a FIFO found here is not waited for
+            if refused:
+                errors.append(diag("E112", refused))
+            else:
+                found.append(path)
     return found

@@ -28,6 +28,7 @@ from matc.ir.fragments import (ENUM, FRAGMENT_CLASSES, MATRIX16, NODE, NO_NODE, 
                                Material, Program, RampPoint, Span, wire_fields)
 from matc.limits import MAX_JSON_DEPTH
 from matc.readers import schema_check
+from matc.system.inputs import split_bom, without_bom
 
 MAX_DEPTH = MAX_JSON_DEPTH
 MAX_ERRORS = 100
@@ -336,12 +337,11 @@ def from_json(text, source: str = "<json>") -> tuple[Program, list[Diagnostic]]:
     empty = Program((), source)
     if isinstance(text, (bytes, bytearray, memoryview)):
         try:
-            text = bytes(text).decode("utf-8")
+            text = without_bom(bytes(text)).decode("utf-8")
         except UnicodeDecodeError as e:
             return empty, [diag("E503", f"the input is not UTF-8 text (byte {e.start})",
                                 Span(source, 1, 1, 1, 2))]
-    if text.startswith("\ufeff"):
-        text = text[1:]           # a byte-order mark is not part of the document
+    text = split_bom(text)[1]     # a byte-order mark is not part of the document
     doc = _Doc(text)
     reader = _Reader(text, source, doc)
     try:

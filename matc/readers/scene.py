@@ -349,13 +349,13 @@ def _check_strings(data, text: Optional[str]) -> None:
 
 def load_scene(path: str) -> Scene:
     """Read and check a scene file; raises MatcError(E702)."""
-    from matc.system.inputs import ReadError, read_file
+    from matc.system.inputs import ReadError, read_file, without_bom
     from matc.report import remember_source
     try:
         raw = read_file(path, MAX_TEXT_BYTES)
     except ReadError as e:       # "cannot read NAME: why"
         raise MatcError([diag("E702", str(e).replace("cannot read ", "cannot read scene ", 1))])
-    raw = raw[3:] if raw.startswith(b"\xef\xbb\xbf") else raw     # a byte-order mark is not JSON
+    raw = without_bom(raw)      # a byte-order mark is not JSON
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as e:

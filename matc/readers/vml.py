@@ -64,6 +64,8 @@ class Element:
 
 def _parse_xml(data: bytes, file: str, diags: list) -> tuple[Optional[Element], str]:
     """The document as Elements, and its text (for carets under diagnostics)."""
+    from matc.system.inputs import without_bom
+    data = without_bom(data)    # expat would count it as a column of line 1
     encoding = None
     if not _declares_encoding(data):
         try:

@@ -4,11 +4,15 @@ never raises on bad input.
 
 Every file matc reads goes through :func:`read_file`: only a regular file (or
 standard input, which may be a pipe), and at most a bounded number of bytes,
-so a device, a FIFO without a writer, /proc or a growing file can neither
-block matc nor exhaust its memory."""
+so a device, /proc or a growing file can neither block matc nor exhaust its
+memory.  An input named on the command line (:func:`read_source`) may also be
+a pipe: a FIFO or a process substitution (``matc lint <(git show HEAD:a.mat)``),
+read as cat reads it, waiting for a writer; imports, scenes, bitmaps and the
+files of a walked directory stay regular files only."""
 from __future__ import annotations
 
 import os
+import select
 import stat
 import sys
 from dataclasses import dataclass, field
@@ -63,37 +67,59 @@ def source_path(src) -> Optional[str]:
 
 
 def read_source(src, limit: int = MAX_DATA_BYTES) -> bytes:
-    """The bytes of a path, "-" or Source (ReadError as read_file)."""
+    """The bytes of an input named on the command line or given to the API: a
+    path (a regular file or a pipe), "-" or a Source (ReadError as read_file)."""
     if isinstance(src, Source):
         data = src.read()
         if len(data) > limit:
             raise ReadError(_too_large(display_path(src.name), limit))
         return data
-    return read_file(os.fspath(src), limit)
+    return read_file(os.fspath(src), limit, pipes=True)
 
 
 def _kind_of(mode: int) -> str:
     return next((what for test, what in _NOT_REGULAR if test(mode)), "not a regular file")
 
 
+def not_regular(path: str) -> Optional[str]:
+    """Why ``path`` is not read as a file matc found itself (a walked
+    directory's entry), which only a regular file is; None when it is, or
+    when stat fails (reading it then says why)."""
+    try:
+        mode = os.stat(path).st_mode
+    except (OSError, ValueError):
+        return None
+    return None if stat.S_ISREG(mode) else _refusal(display_path(path), mode, False)
+
+
+def _refusal(shown: str, mode: int, pipes: bool) -> str:
+    return f"cannot read {shown}: it is {_kind_of(mode)}, not a regular file{' or a pipe' if pipes else ''}"
+
+
 def _mib(n: int) -> str:
     return f"{n / (1 << 20):g} MiB"
 
 
-def read_file(path: str, limit: int = MAX_DATA_BYTES) -> bytes:
+def read_file(path: str, limit: int = MAX_DATA_BYTES, *, pipes: bool = False) -> bytes:
     """The bytes of ``path`` ("-": standard input), at most ``limit`` of them.
 
     Only a regular file is opened (stat first, so a device is never opened,
     then O_NONBLOCK and fstat, so a FIFO swapped in meanwhile cannot block);
-    at most ``limit + 1`` bytes are read, so a file whose size stat does not
-    tell (/proc) or that grows cannot exhaust memory.  Raises ReadError."""
+    with ``pipes``, a FIFO too (see _read_pipe).  At most ``limit + 1`` bytes
+    are read, so a file whose size stat does not tell (/proc, a pipe) or that
+    grows cannot exhaust memory.  Raises ReadError."""
     if path == "-":
         return _read_stdin(limit)
     shown = display_path(path)
+
+    def readable(mode: int) -> bool:
+        return stat.S_ISREG(mode) or (pipes and stat.S_ISFIFO(mode))
     try:
-        mode = os.stat(path).st_mode
-        if not stat.S_ISREG(mode):
-            raise ReadError(f"cannot read {shown}: it is {_kind_of(mode)}, not a regular file")
+        st = os.stat(path)
+        if not readable(st.st_mode):
+            raise ReadError(_refusal(shown, st.st_mode, pipes))
+        if stat.S_ISFIFO(st.st_mode) and (st.st_dev, st.st_ino) in _PIPED:
+            return _PIPED[st.st_dev, st.st_ino]
         flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0) | \
             getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_BINARY", 0)
         fd = os.open(path, flags)
@@ -101,8 +127,11 @@ def read_file(path: str, limit: int = MAX_DATA_BYTES) -> bytes:
         raise ReadError(f"cannot read {shown}: {getattr(e, 'strerror', None) or e}") from None
     try:
         st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            raise ReadError(f"cannot read {shown}: it is {_kind_of(st.st_mode)}, not a regular file")
+        if not readable(st.st_mode):
+            raise ReadError(_refusal(shown, st.st_mode, pipes))
+        if stat.S_ISFIFO(st.st_mode):
+            data = _PIPED[st.st_dev, st.st_ino] = _read_pipe(fd, limit, shown)
+            return data
         if st.st_size > limit:        # no need to read it to know
             raise ReadError(_too_large(shown, limit))
         if _in_pseudo_filesystem(path):
@@ -115,6 +144,37 @@ def read_file(path: str, limit: int = MAX_DATA_BYTES) -> bytes:
         raise ReadError(f"cannot read {shown}: {e.strerror or e}") from None
     finally:
         os.close(fd)
+
+
+#: What each pipe read in this run held, by (device, inode): a pipe can be read
+#: only once, and a command may read its input more than once (bake reads a
+#: VML input's bitmaps apart from its materials).
+_PIPED: dict = {}
+
+
+def _read_pipe(fd: int, limit: int, shown: str) -> bytes:
+    """A FIFO's bytes, up to its writer's end of file, as cat reads them.
+
+    Opened without blocking (a device swapped in for it is never waited on);
+    then, where poll can wait on a pipe, it waits for a writer as cat does
+    (blocked in open) -- SIGINT or SIGTERM ends the wait (exit 130 or 143), as
+    any signal ends matc.  Without poll (Windows) the read blocks until data
+    or end of file."""
+    poller = select.poll() if hasattr(select, "poll") else None
+    if poller is None:
+        os.set_blocking(fd, True)
+    else:
+        poller.register(fd, select.POLLIN)
+
+    def read(n: int) -> bytes:
+        while True:
+            if poller is not None:
+                poller.poll()      # data, or POLLHUP once a writer has come and gone
+            try:
+                return os.read(fd, n)
+            except BlockingIOError:
+                continue
+    return _read_bounded(read, limit, shown)
 
 
 #: Kernel pseudo-filesystems: their "regular files" are process state (the
@@ -160,18 +220,43 @@ def _too_large(shown: str, limit: int) -> str:
     return f"cannot read {shown}: it is larger than {_mib(limit)}, the most matc reads"
 
 
-def read_text(path, limit: int = MAX_TEXT_BYTES) -> tuple[Optional[str], list[Diagnostic]]:
-    """A file (or "-", or a Source) as UTF-8 text; a failure is a diagnostic
-    (E112), not an exception."""
+#: The UTF-8 byte-order mark that Windows editors save at the start of a file.
+UTF8_BOM = b"\xef\xbb\xbf"
+
+
+def without_bom(data: bytes) -> bytes:
+    """``data`` without a leading UTF-8 byte-order mark: it is not part of the
+    text, so line 1 column 1 is the first character after it.  Every reader of
+    a text format (source, JSON, VML, scenes, manifests) strips it here."""
+    return data[len(UTF8_BOM):] if data.startswith(UTF8_BOM) else data
+
+
+def split_bom(text: str) -> tuple[str, str]:
+    """("\ufeff" or "", the rest): for a command that rewrites a file (fmt,
+    lint --fix) and keeps its byte-order mark as it found it."""
+    return ("\ufeff", text[1:]) if text.startswith("\ufeff") else ("", text)
+
+
+def read_text(path, limit: int = MAX_TEXT_BYTES, *, keep_bom: bool = False
+              ) -> tuple[Optional[str], list[Diagnostic]]:
+    """A file (or "-", or a Source) as UTF-8 text, without a byte-order mark
+    unless ``keep_bom`` (see split_bom); a failure is a diagnostic (E112),
+    not an exception."""
     name = source_name(path)
     try:
         data = read_source(path, limit)
     except ReadError as e:
         return None, [diag("E112", str(e))]
-    return decode_text(data, name)
+    text, errors = decode_text(data, name)
+    if keep_bom and text is not None and data.startswith(UTF8_BOM):
+        text = "\ufeff" + text
+    return text, errors
 
 
 def decode_text(data: bytes, name: str) -> tuple[Optional[str], list[Diagnostic]]:
+    """UTF-8 ``data`` as text, a leading byte-order mark dropped; E112 at the
+    first byte that is not UTF-8."""
+    data = without_bom(data)
     try:
         return data.decode("utf-8"), []
     except UnicodeDecodeError as e:
@@ -196,6 +281,7 @@ def sniff(path: str, data: bytes) -> str:
     ext = Path(path).suffix.lower()
     if ext in _EXT:
         return _EXT[ext]
+    data = without_bom(data)
     head = data.lstrip()[:64]
     if head.startswith(b"{"):
         return "json"
@@ -228,7 +314,7 @@ def read_input(path, kind: Optional[str] = None, data: Optional[bytes] = None,
     name = "<stdin>" if path == "-" else path
     if data is None:
         try:
-            data = read_file(path, _limit(kind))
+            data = read_source(path, _limit(kind))
         except ReadError as e:
             return Input(name, kind or "mat", [], [diag("E112", str(e))])
     kind = kind or sniff(path, data)
