@@ -18,6 +18,7 @@ not reported.
 from __future__ import annotations
 
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import Optional
@@ -61,7 +62,7 @@ def grammar_path() -> Path:
 TOKEN_NAMES = {
     "NAME": "a name", "NUMBER": "a number", "STRING": "a string", "HEXCOLOR": "a #rrggbb colour",
     "PLUS": "'+'", "MINUS": "'-'", "STAR": "'*'", "SLASH": "'/'", "LPAR": "'('", "RPAR": "')'",
-    "LSQB": "'['", "RSQB": "']'", "RBRACE": "'}'", "LBRACE": "'{'", "COMMA": "','",
+    "LSQB": "'['", "RSQB": "']'", "RBRACE": "'}'", "LBRACE": "'{'", "COMMA": "','", "PAREN_AFTER_SPACE": "'('",
     "COLON": "':'", "EQUAL": "'='", "$END": "end of file", "IMPORT": "'import'", "FN": "'fn'",
     "MATERIAL": "'material'", "OUTPUT": "'output'",
 }
@@ -195,34 +196,102 @@ class _Nesting:
     the run of minus signs just before the current token.  Only these grow
     the parser's stack (an operator chain is reduced as it goes), so checking
     them as each token is lexed bounds the parse's memory and refuses a too
-    deep input (E109) before any tree is built.  Active only inside parse()."""
+    deep input (E109) before any tree is built.  Active only inside parse().
+
+    It also tells a ramp point's parenthesised position from a call: directly
+    inside a ramp block, a '(' after a name with white space (or a comment)
+    between is lexed as PAREN_AFTER_SPACE, which starts a parenthesised
+    expression and never a call, so in ``{ -2: inf (-1): 0.25 }`` the second
+    point is (-1), not an argument of inf (the manual recommends exactly this
+    spelling for a negative position).  Everywhere else, and in a point
+    written ``inf(-1)``, a name before '(' calls it, as it always did."""
 
     OPEN = frozenset({"LPAR", "LSQB", "LBRACE"})
     CLOSE = frozenset({"RPAR", "RSQB", "RBRACE"})
+    RAMP = "ramp"               # an open brace right after ')': a ramp block
+    # What may lie between a call's ')' and its ramp block's '{'.
+    _BLANK = re.compile(r"(?:\s|#[^\n]*)*")
 
     def __init__(self):
         self.active = False
-        self.brackets = 0
+        self.open: list = []    # the kinds of the brackets open now, innermost last
         self.minus = 0
+        self.prev = None        # the previous token watched
+        self.text = ""
 
-    def start(self):
-        self.active, self.brackets, self.minus = True, 0, 0
+    def start(self, text: str):
+        self.active, self.open, self.minus, self.prev, self.text = True, [], 0, None, text
+
+    def _starts_point(self, prev, tok) -> bool:
+        """Whether the '(' ``tok``, directly in a ramp block, opens the next
+        point's position: it follows ``: NAME`` and white space (a point's
+        colour is that name), and what it opens is followed by ':'.  So
+        ``0: rgb (1, 0, 0)`` still calls rgb."""
+        text, at = self.text, tok.start_pos
+        if prev is None or prev.type != "COLON" or not _NAME_THEN_SPACE.fullmatch(text, prev.end_pos, at):
+            return False
+        end = _after_closing(text, at)
+        if end is None:
+            return False
+        end = self._BLANK.match(text, end).end()
+        return text[end:end + 1] == ":"
 
     def watch(self, tok):
+        # Lark calls this for every terminal of _WATCHED but NAME and the
+        # keywords (its lexer_callbacks chain them to the last type only), so
+        # what comes before a token is read from the text, not from self.prev.
         if not self.active:
             return tok
-        t = tok.type
+        t, prev = tok.type, self.prev
+        if t == "LPAR" and self.open and self.open[-1] == self.RAMP and self._starts_point(prev, tok):
+            tok = Token.new_borrow_pos("PAREN_AFTER_SPACE", tok.value, tok)
+        self.prev = tok
         if t == "MINUS":
             self.minus += 1
         else:
             self.minus = 0
             if t in self.OPEN:
-                self.brackets += 1
-            elif t in self.CLOSE and self.brackets:
-                self.brackets -= 1
-        if self.brackets + self.minus > MAX_NESTING:
+                ramp = t == "LBRACE" and prev is not None and prev.type == "RPAR" and \
+                    self._BLANK.fullmatch(self.text, prev.end_pos, tok.start_pos) is not None
+                self.open.append(self.RAMP if ramp else t)
+            elif t in self.CLOSE and self.open:
+                self.open.pop()
+        if len(self.open) + self.minus > MAX_NESTING:
             raise _TooDeep(tok)
         return tok
+
+
+_NAME_THEN_SPACE = re.compile(r"\s*[A-Za-z_][A-Za-z0-9_]*(?:\s|#[^\n]*)+")
+_HEX_AT = re.compile(r"#[0-9a-fA-F]{6}(?![0-9a-zA-Z_])")
+
+
+def _after_closing(text: str, at: int):
+    """The index after the ')' that closes the bracket opened at ``at``
+    (strings, comments and colours skipped as the lexer reads them); None when
+    nothing closes it on the way."""
+    depth, i, n = 0, at, len(text)
+    while i < n:
+        c = text[i]
+        if c in "([{":
+            depth += 1
+        elif c in ")]}":
+            depth -= 1
+            if depth == 0:
+                return i + 1 if c == ")" else None
+        elif c == '"':
+            i += 1
+            while i < n and text[i] not in '"\n':
+                i += 2 if text[i] == "\\" else 1
+        elif c == "#":
+            m = _HEX_AT.match(text, i)
+            if m:
+                i = m.end()
+                continue
+            eol = text.find("\n", i)
+            i = n if eol < 0 else eol
+            continue
+        i += 1
+    return None
 
 
 _NESTING = _Nesting()
@@ -258,7 +327,7 @@ def _parser() -> Lark:
 def _expected(names) -> str:
     names = set(names)
     if {"NAME", "NUMBER", "LPAR"} <= names:   # everything that starts an expression
-        names -= {"NAME", "NUMBER", "LPAR", "MINUS", "HEXCOLOR", "STRING", "LSQB"}
+        names -= {"NAME", "NUMBER", "LPAR", "MINUS", "HEXCOLOR", "STRING", "LSQB", "PAREN_AFTER_SPACE"}
         names.add("an expression")
     names = sorted({TOKEN_NAMES.get(n, n if n == "an expression" else n.lower())
                     for n in names if not n.startswith("__")})
@@ -468,7 +537,7 @@ def parse(text: str, file: str = "<input>") -> tuple[Optional[A.Module], list[Di
 
     parser = _parser()
     _COMMENTS.clear()
-    _NESTING.start()
+    _NESTING.start(text)
     try:
         items = parser.parse(text, on_error=on_error)
     except _TooDeep as e:
