@@ -72,6 +72,7 @@ def test_no_output_is_e207s_business():
 @pytest.mark.parametrize("name, want", [
     ("map-u", "map_u"), ("mapu", "map_u"), ("Map_U", "map_u"), ("colour_r", "color_r"), ("MAP_V", "map_v"),
     ("vertx", "vertex"), ("vetrex", "vertex"), ("normals", "normal"), ("color-b", "color_b"),
+    ("color_red", "color_r"), ("colour_green", "color_g"), ("Color_Blue", "color_b"),
 ])
 def test_layer_typos_get_a_suggestion(name, want):
     (d,) = lint({1: Geometry(name, span=span(2)), 2: Output("color", 1)})
@@ -88,6 +89,15 @@ def test_texture_layers_are_checked_against_bitmap_layers():
     frags = {1: Geometry("map_u"), 2: Texture(3, "Color_R", "color_g", "vertex", True, 1), 3: Output("color", 2)}
     (d,) = lint(frags)
     assert d.code == "W402" and "'Color_R'" in d.message and "'color_r'" in d.message
+
+
+def test_a_texture_layer_with_its_channel_spelt_out_is_a_near_miss():
+    from matc import api
+    from matc.system.inputs import Source
+    src = 'material m {\n    output color(texture(3, geometry("map_u", "map_v", ""), layer_r: "color_red"))\n}\n'
+    (d,) = [d for d in api.lint(Source(src, "t.mat")).diagnostics if d.code == "W402"]
+    assert "'color_red'" in d.message and "did you mean 'color_r'?" in d.message
+    assert (d.span.line, d.span.col) == (2, 18)       # the texture call
 
 
 def test_edit_distance():

@@ -41,10 +41,17 @@ def edit_distance(a: str, b: str) -> int:
     return prev[len(b)]
 
 
+#: A channel spelt out at the end of a layer name: "color_red" means color_r.
+_SPELT_CHANNEL = {"_red": "_r", "_green": "_g", "_blue": "_b"}
+
+
 def _normalise(name: str) -> str:
     n = name.lower().replace("colour", "color")
     for sep in "- .":
         n = n.replace(sep, "_")
+    for spelt, short in _SPELT_CHANNEL.items():
+        if n.endswith(spelt):
+            return n[:-len(spelt)] + short
     return n
 
 
