@@ -163,8 +163,7 @@ class _Job:
 def _lint(jobs, kind, scene=None) -> tuple[list, list]:
     """(the scene's diagnostics, each job's diagnostics before suppressions
     and settings)."""
-    from matc.passes import run_pipeline
-    from matc.passes.lint import lint_material
+    from matc.passes import graph_findings
 
     common: list[Diagnostic] = []
     scene = _scene(scene, common)
@@ -176,11 +175,7 @@ def _lint(jobs, kind, scene=None) -> tuple[list, list]:
         diags = list(inp.diagnostics)
         for m in inp.materials:
             m = _apply_scene(m, scene, diags)
-            _, pd = run_pipeline(m, optimise=False)
-            # Warnings come with errors: lint says nothing about what stands in
-            # for a failed expression (Material.stand_ins), so what it reports
-            # is independent of the errors.
-            diags += pd + lint_material(m, context)
+            diags += graph_findings(m, context)
         out.append(dedupe(diags))
     return common, out
 

@@ -344,3 +344,29 @@ def test_fields_without_an_ir_default_get_the_language_default():
     fr = res.materials[0].fragments
     assert fr[1].type == ir.LightType.DIRECT_AND_AMBIENT and fr[2].rgb == (0.0, 0.0, 0.0)
     assert codes(res) == ["W605", "W605", "W605"]
+
+
+# --------------------------------------------------------------------------- matc import checks the graph
+
+_OUT = '<fragment-output id="f0"><label>color</label><front>f1</front></fragment-output>\n'
+#: code -> a material body whose graph (not its XML) is wrong on line 6
+GRAPH_ERRORS = {
+    "E202": _OUT + '<fragment-geometry id="f1"><layer_r>abcdefghijklmnop</layer_r></fragment-geometry>\n',
+    "E203": _OUT + ('<fragment-ramp id="f1"><mapping>f2</mapping><ramp><ramppoint pos="1">0 0 0</ramppoint>'
+                    '<ramppoint pos="0.5">1 1 1</ramppoint></ramp></fragment-ramp>\n<fragment-view id="f2"/>\n'),
+    "E208": _OUT + '<fragment-light id="f1"><normal_falloff>1.5</normal_falloff></fragment-light>\n',
+}
+
+
+@pytest.mark.parametrize("code", list(GRAPH_ERRORS))
+def test_import_reports_what_lint_finds_in_the_graph_and_exits_1(tmp_path, code):
+    src, out = tmp_path / "in.vml", tmp_path / "out.mat"
+    src.write_text(mat(GRAPH_ERRORS[code]))
+    lint = matc("lint", src, text=True)
+    assert lint.returncode == 1 and "in.vml:6:1: error" in lint.stdout and f"[{code}]" in lint.stdout
+    r = matc("import", src, "-o", out, text=True)
+    assert r.returncode == 1, r.stderr
+    assert "in.vml:6:1: error" in r.stderr and f"[{code}]" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
+    text = out.read_text()               # what could be read is written, whole (matc-import(1))
+    assert text.startswith("# Imported from in.vml") and f"# 6: {code} " in text and text.endswith("}\n")

@@ -79,6 +79,19 @@ def run_pipeline(material: Material, *, optimise: bool = True,
     return material, diagnostics
 
 
+def graph_findings(material: Material, context=None) -> list[Diagnostic]:
+    """What lint reports about one material's graph: the errors of every check
+    (validation, cycles, representability) and the lint rules' warnings
+    (``context``: the bake context the value ranges assume; None: the
+    default).  matc lint and matc import both report exactly this."""
+    from matc.passes.lint import lint_material
+    _, found = run_pipeline(material, optimise=False)
+    # Warnings come with errors: lint says nothing about what stands in for a
+    # failed expression (Material.stand_ins), so what it reports is
+    # independent of the errors.
+    return found + lint_material(material, context)
+
+
 def writable_problems(material: Material) -> list[Diagnostic]:
     """Why a back-end cannot write ``material`` (empty: it can): nothing for a
     material the pipeline checked; else the checker's verdict on what can be

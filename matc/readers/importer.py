@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Optional
 
 from matc.ir import fragments as ir
-from matc.diagnostics import INPUT, Outcome, Severity, diag, has_errors
+from matc.diagnostics import INPUT, Outcome, Severity, dedupe, diag, has_errors
 from matc.display import display, display_path
 from matc.system.inputs import ReadError, read_input, read_source, sniff, source_name
 
@@ -43,17 +43,28 @@ def _load(source, kind: Optional[str], name: str):
     if kind == "vml":
         from matc.readers.vml import load_vml_scene
         res = load_vml_scene(data, name)
-        materials, diags, bitmaps = list(res.materials), list(res.diagnostics), res.bitmaps
+        materials, diags, bitmaps = list(res.materials), _checked(res.materials, res.diagnostics), res.bitmaps
         for k, origin in enumerate(res.origins):
             mine = [d for d in diags if d.span is not None and origin.line <= d.span.line <= origin.end_line]
             headers[k] = [f"VML node {origin.node} \"{origin.name}\" (lines {origin.line}-{origin.end_line})"]
             headers[k] += [f"{d.span.line}: {d.code} {d.message}" for d in mine if d.level >= Severity.WARNING]
     else:
         inp = read_input(source, kind, data)     # data: already read (from stdin, say), or None
-        materials, diags = list(inp.materials), list(inp.diagnostics)
+        materials, diags = list(inp.materials), _checked(inp.materials, inp.diagnostics)
         for k, m in enumerate(materials):
             headers[k] = []
     return materials, diags, bitmaps, headers
+
+
+def _checked(materials, diags) -> list:
+    """The reader's diagnostics and what lint finds in each graph read (an
+    out-of-order ramp, a 16-byte layer, a falloff past 1), at the places in
+    the input the graph came from, as ``matc lint`` of the input reports them."""
+    from matc.passes import graph_findings
+    found = list(diags)
+    for m in materials:
+        found += graph_findings(m)
+    return dedupe(found)
 
 
 def import_source(source, *, input_format: Optional[str] = None, bitmap_dir: Optional[str] = None,
