@@ -200,8 +200,22 @@ def test_a_studio_config_view_is_used_and_recorded(tmp_path):
 # --------------------------------------------------------------------------- bad environments
 
 
+#: command -> (argv before the environment, REFLECTS for a material that reads it, the output)
+ENVIRONMENT_READERS = {
+    "preview": (["preview", str(STDLIB / "plain_gray.mat"), "-o", "p.png", "--size", "8", "--samples", "1"],
+                "p.png"),
+    "bake": (["bake", "REFLECTS", "-o", "b.exr", "--size", "4", "-q"], "b.exr"),
+    "bake-map": (["bake", "REFLECTS", "--map", "color", "--map", "albedo", "-o", "{map}.exr", "--size", "4", "-q"],
+                 "color.exr"),
+}
+
+
+@pytest.mark.parametrize("command", list(ENVIRONMENT_READERS))
 @pytest.mark.parametrize("case", ["missing", "garbage", "square", "nan"])
-def test_bad_environment_images_are_diagnostics_and_write_nothing(tmp_path, case):
+def test_bad_environment_images_are_diagnostics_and_write_nothing(tmp_path, case, command):
+    """One check (evaluate.environment_problems) for the preview and every
+    bake that reads the environment: a NaN texel used to make a third of a
+    bake's values NaN, and a 2:1 image was not asked for."""
     env = tmp_path / "env.exr"
     if case == "garbage":
         env.write_bytes(b"not an image at all")
@@ -211,13 +225,15 @@ def test_bad_environment_images_are_diagnostics_and_write_nothing(tmp_path, case
         px = np.ones((16, 32, 3))
         px[3, 4, 1] = np.nan
         write_exr(env, px)
-    out = tmp_path / "p.png"
-    r = matc("preview", str(STDLIB / "plain_gray.mat"), "-o", str(out), "--size", "8", "--samples", "1",
-             "--environment", f"image:{env}", text=True)
+    src = tmp_path / "r.mat"
+    src.write_text("material r { output color(front: reflection()) }\n", encoding="utf-8")
+    argv, out = ENVIRONMENT_READERS[command]
+    argv = [str(src) if a == "REFLECTS" else a for a in argv]
+    r = matc(*argv, "--environment", f"image:{env}", text=True, cwd=tmp_path)
     assert r.returncode == 2, r.stderr
     assert "[E703]" in r.stderr and "Traceback" not in r.stderr
     assert {"square": "twice as wide", "nan": "NaN"}.get(case, "cannot") in r.stderr
-    assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    assert not (tmp_path / out).exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
 def test_a_good_user_environment_changes_the_picture(tmp_path):

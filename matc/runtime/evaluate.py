@@ -9,6 +9,7 @@ API (stable; ``matc bake``, ``matc preview`` and ``matc bench`` build on it)::
     plane_points(width, height, *, context, samples=1, rows=None,
                  side="front", dtype=np.float32) -> dict  # points of a bake plane
     check_context(material, output, side, context, points=None) -> list[Diagnostic]
+    environment_problems(context) -> list[Diagnostic]    # E703: an image environment nothing can use
     output_root(material, output, side) -> fragment id   # raises MatcError E701
     load_image(path) -> Image                              # raises MatcError E703
     environment_along(context, directions) -> np.ndarray   # what reflection sees along each
@@ -260,12 +261,33 @@ def check_context(material: Material, output: str, side: str, context: BakeConte
                                               f"read R, G, B, A)", frag.span))
         elif isinstance(frag, _ENV_READERS):
             env_needed = True
-    if env_needed and context.environment.kind == "image":
-        try:
-            load_image(context.environment.file or "")
-        except MatcError as e:
-            diags.extend(e.diagnostics)
+    if env_needed:
+        diags.extend(d for d in environment_problems(context) if d not in diags)
     return diags
+
+
+def environment_problems(context: BakeContext) -> list[Diagnostic]:
+    """E703 for an image environment that nothing can be lit by: unreadable,
+    not lat-long (width twice the height), or holding NaN or infinite
+    channel values (a third of a bake's values came out NaN from one such
+    texel).  The one check of bake, bake --map sets and preview."""
+    env = context.environment
+    if env.kind != "image":
+        return []
+    from matc.display import display_path
+    try:
+        img = load_image(env.file or "")
+    except MatcError as e:
+        return list(e.diagnostics)
+    shown = display_path(env.file)
+    if img.width != 2 * img.height:
+        return [diag("E703", f"environment {shown} is {img.width}x{img.height}: a latitude-longitude "
+                             f"(equirectangular) image is twice as wide as it is high")]
+    bad = int(np.count_nonzero(~np.isfinite(img.pixels)))
+    if bad:
+        return [diag("E703", f"environment {shown} has {bad} NaN or infinite channel values; "
+                             f"an environment's radiance must be finite")]
+    return []
 
 
 # --------------------------------------------------------------------------- evaluation

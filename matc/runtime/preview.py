@@ -149,29 +149,6 @@ def preview_context(context: Optional[BakeContext] = None) -> BakeContext:
     return context
 
 
-def environment_problems(context: BakeContext) -> list:
-    """E703 for an image environment the preview cannot use: unreadable, not
-    lat-long (width twice the height), or holding NaN or infinite pixels."""
-    env = context.environment
-    if env.kind != "image":
-        return []
-    from matc.display import display_path
-    from matc.runtime.evaluate import load_image
-    try:
-        img = load_image(env.file or "")
-    except MatcError as e:
-        return list(e.diagnostics)
-    shown = display_path(env.file)
-    if img.width != 2 * img.height:
-        return [diag("E703", f"environment {shown} is {img.width}x{img.height}: a latitude-longitude "
-                             f"(equirectangular) image is twice as wide as it is high")]
-    bad = int(np.count_nonzero(~np.isfinite(img.pixels)))
-    if bad:
-        return [diag("E703", f"environment {shown} has {bad} NaN or infinite channel values; "
-                             f"an environment's radiance must be finite")]
-    return []
-
-
 def sides(material: Material, output: str) -> tuple[bool, bool]:
     """Whether ``output`` has a (front, back) link; E701 when there is no such output."""
     outs = [o for _, o in material.outputs() if o.label == output]
@@ -326,7 +303,7 @@ def render(material: Material, settings: PreviewSettings = PreviewSettings(),
            context: Optional[BakeContext] = None) -> np.ndarray:
     """The preview's linear colour, (height, width, 3) float64; NaN pixels are NAN_COLOR.
     Raises MatcError for what the context lacks (E700/E703) or a missing output (E701)."""
-    from matc.runtime.evaluate import check_context
+    from matc.runtime.evaluate import check_context, environment_problems
     settings.check()
     context = preview_context(context)
     has_front, has_back = sides(material, settings.output)
