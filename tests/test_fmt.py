@@ -123,6 +123,16 @@ def test_tokens_are_kept_as_written():
     assert format_source(src) == src
 
 
+def test_a_parenthesised_ramp_position_after_a_named_colour_round_trips():
+    """The manual's spelling { -2: inf (-1): 0.25 }: fmt puts (-1) on its own
+    line, which reads back as the same three points."""
+    src = ('material m {\n    n = noise(perlin, geometry("map_u", "map_v", ""))\n'
+           '    r = ramp(n, channel: red) { -2: inf (-1): 0.25 0: 1 }\n    output color(r)\n}\n')
+    once = format_source(src)
+    assert "        -2: inf\n        (-1): 0.25\n" in once and format_source(once) == once
+    assert graph_keys(once, "t.mat") == graph_keys(src, "t.mat") and graph_keys(src, "t.mat")[1] == []
+
+
 def test_deep_expressions_format():
     src = "material m {\n    a = " + " + ".join(["1"] * 5000) + "\n    output color(front: a)\n}\n"
     assert format_source(src) == src
