@@ -127,6 +127,23 @@ def test_a_pipe_is_read_at_most_to_the_limit(tmp_path):
     _write_later(fifo, b"#" * 4096, after=0.1)
     with pytest.raises(ReadError, match="larger than"):
         read_file(str(fifo), 100, pipes=True)
+    with pytest.raises(ReadError, match="larger than"):      # again: the same answer, no second wait
+        read_file(str(fifo), 100, pipes=True)
+
+
+def test_a_pipe_past_the_limit_is_one_e112_not_a_hang(tmp_path, monkeypatch):
+    """lint reads again what it could not read first; a pipe must not be waited on twice."""
+    monkeypatch.setattr(inputs, "MAX_TEXT_BYTES", 100)
+    monkeypatch.setattr(inputs, "MAX_DATA_BYTES", 100)
+    fifo = _fifo(tmp_path)
+    _write_later(fifo, b"#" * 4096, after=0.1)
+    got = []
+    t = threading.Thread(target=lambda: got.append(lint_paths([str(fifo)])), daemon=True)
+    t.start()
+    t.join(30)
+    assert got, "lint waited on the pipe a second time"
+    (d,) = [d for d in got[0] if d.code == "E112"]
+    assert "larger than" in d.message
 
 
 def test_a_pipe_is_read_once_however_often_a_command_reads_it(tmp_path):

@@ -119,7 +119,7 @@ def read_file(path: str, limit: int = MAX_DATA_BYTES, *, pipes: bool = False) ->
         if not readable(st.st_mode):
             raise ReadError(_refusal(shown, st.st_mode, pipes))
         if stat.S_ISFIFO(st.st_mode) and (st.st_dev, st.st_ino) in _PIPED:
-            return _PIPED[st.st_dev, st.st_ino]
+            return _piped(st)
         flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0) | \
             getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_BINARY", 0)
         fd = os.open(path, flags)
@@ -130,8 +130,11 @@ def read_file(path: str, limit: int = MAX_DATA_BYTES, *, pipes: bool = False) ->
         if not readable(st.st_mode):
             raise ReadError(_refusal(shown, st.st_mode, pipes))
         if stat.S_ISFIFO(st.st_mode):
-            data = _PIPED[st.st_dev, st.st_ino] = _read_pipe(fd, limit, shown)
-            return data
+            try:
+                _PIPED[st.st_dev, st.st_ino] = _read_pipe(fd, limit, shown)
+            except ReadError as e:    # the same refusal next time, not a second wait
+                _PIPED[st.st_dev, st.st_ino] = e
+            return _piped(st)
         if st.st_size > limit:        # no need to read it to know
             raise ReadError(_too_large(shown, limit))
         if _in_pseudo_filesystem(path):
@@ -146,10 +149,18 @@ def read_file(path: str, limit: int = MAX_DATA_BYTES, *, pipes: bool = False) ->
         os.close(fd)
 
 
-#: What each pipe read in this run held, by (device, inode): a pipe can be read
-#: only once, and a command may read its input more than once (bake reads a
-#: VML input's bitmaps apart from its materials).
+#: What each pipe read in this run held (or why it could not be read), by
+#: (device, inode): a pipe can be read only once, and a command may read its
+#: input more than once (bake reads a VML input's bitmaps apart from its
+#: materials; lint reads again what it could not read the first time).
 _PIPED: dict = {}
+
+
+def _piped(st) -> bytes:
+    got = _PIPED[st.st_dev, st.st_ino]
+    if isinstance(got, ReadError):
+        raise got
+    return got
 
 
 def _read_pipe(fd: int, limit: int, shown: str) -> bytes:
@@ -162,19 +173,28 @@ def _read_pipe(fd: int, limit: int, shown: str) -> bytes:
     or end of file."""
     poller = select.poll() if hasattr(select, "poll") else None
     if poller is None:
-        os.set_blocking(fd, True)
+        _block(fd)
     else:
         poller.register(fd, select.POLLIN)
 
     def read(n: int) -> bytes:
+        nonlocal poller
         while True:
             if poller is not None:
-                poller.poll()      # data, or POLLHUP once a writer has come and gone
+                events = poller.poll()      # data, or POLLHUP once a writer has come and gone
+                if any(ev & select.POLLNVAL for _, ev in events):    # poll cannot wait on it here
+                    poller = None
+                    _block(fd)
             try:
                 return os.read(fd, n)
             except BlockingIOError:
                 continue
     return _read_bounded(read, limit, shown)
+
+
+def _block(fd: int) -> None:
+    if hasattr(os, "set_blocking"):
+        os.set_blocking(fd, True)
 
 
 #: Kernel pseudo-filesystems: their "regular files" are process state (the
