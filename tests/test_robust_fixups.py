@@ -310,7 +310,10 @@ def import_and_compile(tmp_path, kind: str, text: str):
     out.unlink(missing_ok=True)
     run = rs.run_inprocess(["import", str(src), "-o", str(out), "--no-bitmaps"])
     assert_kept(run, len(text))
-    assert run.status == 0, run.text
+    if run.status == 1:     # the graph read has errors (a NUL in a name: E200): lint says so too
+        assert rs.run_inprocess(["lint", str(src)]).status == 1, run.text
+    else:
+        assert run.status == 0, run.text
     assert "E901" not in run.text, run.text            # it compiles back to the same graph, or says W620
     mat = out.read_text(encoding="utf-8")
     assert not RAW_CONTROL.search(mat) and not BIDI.search(mat), repr(mat)

@@ -219,7 +219,7 @@ class _Nesting:
         self.prev = None        # the previous token watched
         self.text = ""
 
-    def start(self, text: str):
+    def start(self, text: str = ""):     # text: what is parsed (no ramp points told apart without)
         self.active, self.open, self.minus, self.prev, self.text = True, [], 0, None, text
 
     def _starts_point(self, prev, tok) -> bool:
