@@ -79,12 +79,12 @@ def _write_later(path: Path, data: bytes, after: float = 0.3) -> threading.Threa
     return t
 
 
-@pytest.mark.parametrize("cmd", COMMANDS)
+@pytest.mark.parametrize("cmd", [["lint"], ["compile"], ["fmt", "--check"], ["fmt", "--diff"], ["import"]], ids=str)
 def test_a_fifo_named_on_the_command_line_is_read_as_cat_reads_it(tmp_path, cmd):
     """The writer comes later: matc waits for it, as cat does."""
     fifo = _fifo(tmp_path)
     _write_later(fifo, GOOD_SOURCE)
-    r = matc(cmd, fifo, timeout=30)
+    r = matc(*cmd, fifo, timeout=30)
     assert r.returncode == 0, r.stdout.decode() + r.stderr.decode()
     assert b"FIFO" not in r.stdout + r.stderr
 

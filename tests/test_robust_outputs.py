@@ -146,13 +146,14 @@ def test_fmt_still_rewrites_its_files_in_place_through_a_symlink_keeping_the_mod
 
 @POSIX
 def test_fmt_does_not_rewrite_a_fifo_in_place(tmp_path):
-    # A FIFO is not a file fmt may read (inputs are regular files), so it is
-    # refused without being opened and stays a FIFO.
+    # fmt reads a pipe with --check or --diff only: in place, a FIFO is
+    # refused without being opened (no wait for a writer) and stays a FIFO.
     fifo = tmp_path / "in.mat"
     os.mkfifo(fifo)
     r = matc("fmt", fifo, cwd=tmp_path, timeout=60)
     text = r.stderr.decode("utf-8", "replace")
     assert r.returncode == 2 and "[E112]" in text and "not a regular file" in text, text
+    assert "--check and --diff read a pipe" in text
     assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
 
 

@@ -7,10 +7,11 @@ import sys
 import click
 
 from matc import api
-from matc.diagnostics import MatcError, exit_status
+from matc.diagnostics import MatcError, diag, exit_status
 from matc.display import display_path
 from matc.commands.common import show, write_file
 from matc.commands.options import color_option
+from matc.system.inputs import not_regular
 
 
 #: Past this many line pairs difflib's matching takes minutes (20,000 lines
@@ -41,7 +42,8 @@ def command(files, check, show_diff, color):
     """Lay out FILEs in the one canonical layout of the matc language, in place
     (atomically); "-" formats standard input to standard output.  Comments are
     kept, the compiled graph never changes, and formatting twice changes
-    nothing more.  A file with syntax errors is left as it is.
+    nothing more.  A file with syntax errors is left as it is.  A pipe (a
+    FIFO, <(git show HEAD:a.mat)) is read with --check or --diff only.
 
     Exit status: 0 done (or, with --check, nothing would change), 1 a file has
     syntax errors (or, with --check or --diff, would change), 2 usage or I/O
@@ -49,6 +51,13 @@ def command(files, check, show_diff, color):
     """
     changed, diags = [], []
     for path in files:
+        refused = None if check or show_diff or path == "-" else not_regular(path)
+        if refused:     # a pipe fmt could read but never rewrite: refused before its writer is waited on
+            refused = diag("E112", f"{refused}; fmt rewrites only a regular file in place (--check and --diff "
+                                   f"read a pipe)")
+            show([refused], color)
+            diags.append(refused)
+            continue
         res = api.fmt(path)
         show(res.diagnostics, color)
         diags += res.diagnostics
