@@ -177,8 +177,7 @@ class _Job:
 def _lint(jobs, kind, scene=None) -> tuple[list, list]:
     """(the scene's diagnostics, each job's diagnostics before suppressions
     and settings)."""
-    from matc.passes import run_pipeline
-    from matc.passes.lint import lint_material
+    from matc.passes import graph_findings
 
     common: list[Diagnostic] = []
     scene = _scene(scene, common)
@@ -190,11 +189,7 @@ def _lint(jobs, kind, scene=None) -> tuple[list, list]:
         diags = list(inp.diagnostics)
         for m in inp.materials:
             m = _apply_scene(m, scene, diags)
-            _, pd = run_pipeline(m, optimise=False)
-            # Warnings come with errors: lint says nothing about what stands in
-            # for a failed expression (Material.stand_ins), so what it reports
-            # is independent of the errors.
-            diags += pd + lint_material(m, context)
+            diags += graph_findings(m, context)
         out.append(dedupe(diags))
     return common, out
 
@@ -256,16 +251,13 @@ def _pre_read(p, kind) -> Optional[bytes]:
 
 def _text_of(name: str, kind: Optional[str], data: Optional[bytes]) -> tuple[Optional[str], Optional[str]]:
     """(the kind an input is read as, its text when that is matc source or JSON)."""
-    from matc.system.inputs import TEXT_KINDS, sniff
+    from matc.system.inputs import TEXT_KINDS, decode_text, sniff
     if data is None:
         return kind, None
     kind = kind or sniff(name, data)
     if kind not in TEXT_KINDS:
         return kind, None
-    try:
-        return kind, data.decode("utf-8")
-    except UnicodeDecodeError:
-        return kind, None
+    return kind, decode_text(data, name)[0]     # as read_input reads it: positions agree
 
 
 def lint_paths(paths: Sequence, *, kind: Optional[str] = None, scene=None) -> list[Diagnostic]:

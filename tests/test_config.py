@@ -333,3 +333,14 @@ def test_approx_error_has_one_range_for_the_flag_and_the_file(tmp_path, value, o
             toml_ok = False
             assert e.diagnostics[0].span.col == len("approx-error = ") + 1, e.diagnostics[0]
         assert toml_ok == ok, toml_value
+
+
+@pytest.mark.parametrize("name, table", [("matc.toml", 'ignore = ["W402"]\n'),
+                                         ("pyproject.toml", '[tool.matc]\nignore = ["W402"]\n')])
+def test_a_configuration_saved_with_a_byte_order_mark_is_read(tmp_path, name, table):
+    (tmp_path / name).write_bytes(b"\xef\xbb\xbf" + table.encode())
+    f = write(tmp_path / "a.mat", WARNED)
+    assert "W402" not in codes(api.lint(str(f)))
+    (tmp_path / name).write_bytes(b"\xef\xbb\xbf" + table.replace('"W402"', "W402").encode())
+    r = cli("lint", f)          # columns of line 1 count from after the mark
+    assert r.returncode == 2 and f"{tmp_path / name}:{table.count(chr(10))}:11: error" in r.stdout, r.stdout

@@ -20,7 +20,7 @@ from matc.diagnostics import MatcError, dedupe
 from matc.display import display_path
 from matc.project.config import Configs, Overrides
 from matc.project.fixes import fix_source
-from matc.system.inputs import ReadError, Source, decode_text, read_source, read_text, sniff
+from matc.system.inputs import UTF8_BOM, ReadError, Source, decode_text, read_source, read_text, sniff
 
 
 _IMPORT = re.compile(r"^[ \t]*import\b", re.M)
@@ -80,7 +80,9 @@ def fix_files(files, *, show_diff: bool, input_format=None, overrides: Overrides
     made = _fix_together(texts, input_format, overrides, trouble)
     changed = False
     for path, data in read.items():
-        text, new = data.decode("utf-8"), texts[path]
+        # fixed without the byte-order mark (positions after it), written back with it
+        bom = "\ufeff" if data.startswith(UTF8_BOM) else ""
+        text, new = data.decode("utf-8"), bom + texts[path]
         if new == text:
             continue
         changed = True

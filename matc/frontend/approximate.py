@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import functools
 import math
-from decimal import Decimal
 import sys
 from dataclasses import dataclass
 from typing import Mapping, Optional
@@ -346,6 +345,7 @@ def _up(x: float) -> str:
     In decimal, which a subnormal bound (1e-322) cannot underflow."""
     if x <= 0.0 or not math.isfinite(x):
         return f"{x:.3g}"
+    from decimal import Decimal     # here, not at import: a bake that prints no N121 never loads decimal
     near = Decimal(f"{x:.3g}")
     if float(near) < x * (1.0 - 1e-9):        # rounded down: one unit of the third digit up
         near += Decimal(1).scaleb(near.adjusted() - 2)

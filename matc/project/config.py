@@ -25,6 +25,7 @@ from typing import Optional
 from matc.diagnostics import CODES, MatcError, Severity, diag
 from matc.frontend.approximate import DEFAULT_APPROX_ERROR, parse_approx_error
 from matc.ir.fragments import Span
+from matc.system.inputs import without_bom
 from matc.project.toml_places import line_col as _line_col, place as _place, toml_reader as _toml
 
 CONFIG_NAMES = ("matc.toml", "pyproject.toml")
@@ -206,7 +207,7 @@ def _config_in(d: str) -> Optional[str]:
             return p
         try:
             with open(p, "rb") as f:
-                data = f.read()
+                data = without_bom(f.read())
         except OSError:
             continue
         if _table(_parse(p, data), p) is not None:
@@ -253,7 +254,7 @@ def load_config(path: str) -> Settings:
     unreadable or wrong: exit status 2)."""
     try:
         with open(path, "rb") as f:
-            data = f.read()
+            data = without_bom(f.read())     # Windows editors save one
     except OSError as e:
         raise MatcError([diag("E902", f"cannot read configuration {path}: {e.strerror or e}")]) from None
     table = _table(_parse(path, data), path)
