@@ -11,15 +11,20 @@ bakes one output per shader).
 Files: a set is written whole or not at all: every map goes to its own
 temporary file and none is renamed over its target until all of them are
 complete; a failure (an unwritable directory, a signal) removes them all and
-leaves the earlier files as they were.  A height map is held in memory
-(4 bytes a pixel, 8 in float64) until its range is known (normalised or recorded), then
-written.
+leaves the earlier files as they were.  A height map's range is only known
+at the end (it is normalised or recorded): its bands are spooled to an
+anonymous temporary file beside the output (4 bytes a pixel on disk, 8 in
+float64; deleted however the bake ends) while its range is gathered band by
+band, then read back and written band by band, so memory stays one band
+whatever the size.
 """
 from __future__ import annotations
 
 import contextlib
 import dataclasses
 import functools
+import os
+import tempfile
 import time
 from dataclasses import dataclass
 from typing import Callable, Optional
@@ -33,7 +38,7 @@ from matc.runtime.image_files import Encoding, ImageWriter, choose_encoding, fil
 from matc.runtime.evaluate import plane_points, sample_offsets, surface_points
 from matc.runtime.maps import MapOptions, SetPlan
 from matc.runtime.texture_set import TextureSet, WrittenMap
-from matc.system.atomic import atomic_path
+from matc.system.atomic import atomic_path, write_error
 
 ENGINE = "numpy"
 #: Why the set is baked by numpy, for the files' matc:engine and --format json.
@@ -137,8 +142,56 @@ def set_bands(plan: SetPlan, settings: BakeSettings, options: MapOptions, *, thr
 
 def height_range(h: np.ndarray) -> tuple:
     """(min, max) of the finite heights; (0, 0) when there is none."""
+    got = finite_range(h)
+    return got if got is not None else (0.0, 0.0)
+
+
+def finite_range(h: np.ndarray) -> Optional[tuple]:
+    """(min, max) of the finite values of ``h``; None when there is none."""
     finite = h[np.isfinite(h)]
-    return (float(finite.min()), float(finite.max())) if finite.size else (0.0, 0.0)
+    return (float(finite.min()), float(finite.max())) if finite.size else None
+
+
+class HeightSpool:
+    """A height map's bands, kept on disk until its range is known: written
+    as raw values to an anonymous temporary file in the directory of
+    ``path``, the output (a disk with room for the output, not a /tmp that
+    may be memory), their finite range gathered as they come; read back band
+    by band.  The file goes when the spool is closed or collected."""
+
+    def __init__(self, path: str, dtype, channels: int, width: int):
+        self.path = path            # the output, which errors name
+        try:
+            self.file = tempfile.TemporaryFile(dir=os.path.dirname(os.path.abspath(path)), prefix=".matc-height-")
+        except OSError as e:
+            raise write_error(path, e.strerror or str(e)) from None
+        self.dtype, self.row_shape = np.dtype(dtype), (width, channels)
+        self.range: Optional[tuple] = None
+
+    def write(self, px: np.ndarray):
+        got = finite_range(px)
+        if got is not None:
+            lo, hi = got if self.range is None else (min(self.range[0], got[0]), max(self.range[1], got[1]))
+            self.range = (lo, hi)
+        try:
+            self.file.write(memoryview(np.ascontiguousarray(px, dtype=self.dtype)).cast("B"))
+        except OSError as e:        # a full disk
+            raise write_error(self.path, f"cannot hold the height map's rows: {e.strerror or e}") from None
+
+    def bands(self, height: int, step: int):
+        """(first row, end row, pixels) of the spooled rows, top to bottom."""
+        self.file.seek(0)
+        row_bytes = self.dtype.itemsize * self.row_shape[0] * self.row_shape[1]
+        for y0 in range(0, height, step):
+            y1 = min(height, y0 + step)
+            try:
+                data = self.file.read(row_bytes * (y1 - y0))
+            except OSError as e:
+                raise write_error(self.path, f"cannot read the height map's rows back: {e.strerror or e}") from None
+            yield y0, y1, np.frombuffer(data, dtype=self.dtype).reshape(y1 - y0, *self.row_shape)
+
+    def close(self):
+        self.file.close()
 
 
 def normalized(h: np.ndarray, lo: float, hi: float) -> np.ndarray:
@@ -193,7 +246,9 @@ class _Sink:
     height: bool                            # a height map (its own default bit depth)
     meta: dict
     writer: Optional[object] = None         # _Behind, streaming
-    whole: Optional[np.ndarray] = None      # the map held until the end
+    whole: Optional[np.ndarray] = None      # the map held until the end (baked to arrays)
+    spool: Optional[HeightSpool] = None     # a height map's bands, until its range is known
+    range: Optional[tuple] = None           # a height map's (min, max), once known
 
 
 def bake_set(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: Optional[dict] = None, *,
@@ -214,7 +269,7 @@ def bake_set(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: 
         if m.kind == "normal":
             meta.update(normal_metadata(options))
         sinks[m.name] = _Sink(m.role, m.channels, m.kind == "height", meta)
-        if paths is None or m.name in _heights(plan):      # a height's range is known at the end
+        if paths is None:
             sinks[m.name].whole = np.empty((H, W, len(m.channels)), dtype=settings.dtype)
     if paths is not None:
         import OpenImageIO  # noqa: F401  (imported before a signal can interrupt its import; see bake_to_file)
@@ -222,13 +277,20 @@ def bake_set(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: 
         behind = []
         try:
             for name, sink in sinks.items():
-                if paths is not None and sink.whole is None:
+                if paths is None:
+                    continue
+                if name in _heights(plan):      # a height's range is known at the end
+                    sink.spool = HeightSpool(paths[name], settings.dtype, len(sink.channels), W)
+                    stack.callback(sink.spool.close)
+                else:
                     sink.writer = _Behind(_open(stack, paths[name], sink, settings))
                     behind.append(sink.writer)
             for y0, y1, band in set_bands(plan, settings, options):
                 for name, sink in sinks.items():
                     if sink.whole is not None:
                         sink.whole[y0:y1] = band[name]
+                    elif sink.spool is not None:
+                        sink.spool.write(band[name])
                     else:
                         sink.writer.write(y0, y1, band[name])
                 if progress is not None:
@@ -244,19 +306,21 @@ def bake_set(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: 
             b.writer.close()
         for name in _heights(plan):
             sink = sinks[name]
-            lo, hi = height_range(sink.whole)
-            if options.height_range == "normalized":
+            lo, hi = height_range(sink.whole) if sink.whole is not None else (sink.spool.range or (0.0, 0.0))
+            if sink.whole is not None and options.height_range == "normalized":
                 sink.whole[...] = normalized(sink.whole, lo, hi)
             sink.meta.update(height_metadata(lo, hi, options))
+            sink.range = (lo, hi)
         if paths is None:
             return None, {n: s.whole for n, s in sinks.items()}, time.perf_counter() - t0
         for name, sink in sinks.items():
-            if sink.writer is None:         # held to the end: written now, still before any rename
+            if sink.spool is not None:      # spooled to the end: written now, still before any rename
                 w = _open(stack, paths[name], sink, settings)
                 step = max(1, BAND_POINTS // W)     # in bands, so the encoder's temporaries stay small
-                for y0 in range(0, H, step):
-                    w.write(y0, min(H, y0 + step), sink.whole[y0:y0 + step])
+                for y0, y1, h in sink.spool.bands(H, step):
+                    w.write(y0, y1, normalized(h, *sink.range) if options.height_range == "normalized" else h)
                 w.close()
+                sink.spool.close()
         written = tuple(WrittenMap(material_name, m.name, paths[m.name], m.role, W, H, m.channels,
                                    {k: v for k, v in sinks[m.name].meta.items() if k.startswith("matc:")
                                     and k not in ("matc:settings", "matc:source_sha256", "matc:version")})
