@@ -423,3 +423,36 @@ GOOD_MAT = ("material m {\n"
             "    c = rgb(0.5, 0.25, 1)\n"
             "    output color(front: c * light(), back: c)\n"
             "}\n")
+
+
+# --------------------------------------------------------------------------- memory
+
+#: A child's environment for address-space measurements: bands in the process
+#: (no band workers, whose reader threads reserve address space of their own)
+#: and one malloc arena (each thread's arena reserves 64 MiB more otherwise),
+#: so that its peak address space is its arrays and its libraries.
+BOUNDED_ENV = {"MATC_BAKE_PROCESSES": "1", "MALLOC_ARENA_MAX": "1"}
+
+_VM_PEAK = """
+import sys
+sys.argv = ["matc", *sys.argv[1:]]
+from matc.cli import main
+try:
+    main()
+finally:
+    print(next(int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmPeak")) * 1024)
+"""
+
+
+def vm_peak(argv, *, cwd=None) -> int:
+    """The peak address space, in bytes, of ``matc ARGV`` run in a fresh
+    interpreter with BOUNDED_ENV (Linux: /proc/self/status).  A test runs a
+    small case of the command for this, and the large one under RLIMIT_AS of
+    this plus what it may add: the interpreter's, the libraries' and the
+    thread pools' reservations differ between machines."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT), **BOUNDED_ENV)
+    env.pop("MATC_DEBUG", None)
+    p = subprocess.run([sys.executable, "-c", _VM_PEAK, *argv], cwd=cwd, capture_output=True, text=True,
+                       env=env, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    return int(p.stdout.strip().splitlines()[-1])

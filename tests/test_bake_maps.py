@@ -289,3 +289,30 @@ def test_old_format_spelling_is_still_the_pixel_type(tmp_path):
     (tmp_path / "flat.mat").write_text("material flat { output color(front: rgb(1, 0, 0)) }\n")
     r = cli("flat.mat", "--size", "4", "--format", "float", "-o", "x.exr", cwd=tmp_path)
     assert r.returncode == 0 and "use --pixel-type" in r.stderr
+
+
+TRIVIAL_HEIGHT = """material ramp {
+    uv = geometry("map_u", "map_v", "")
+    output color(front: uv)
+    output displacement(front: uv * 0.5)
+}
+"""
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS and /proc/self/status are Linux's")
+def test_a_normalised_height_map_bakes_in_the_memory_of_a_small_one(tmp_path):
+    # the height map's range is known at the end: it was held whole (23 bytes
+    # a pixel in float64, 370 MiB more at 4096²); its bands are spooled to disk
+    from robust_support import BOUNDED_ENV, run_subprocess, vm_peak
+    src = tmp_path / "ramp.mat"
+    src.write_text(TRIVIAL_HEIGHT)
+
+    def argv(n):
+        return ["bake", str(src), "--map", "height", "-o", str(tmp_path / f"{n}_{{map}}.exr"), "--size", str(n),
+                "--samples", "1", "--precision", "float64"]
+    small = vm_peak(argv(64))
+    r = run_subprocess(argv(4096), memory_bytes=small + (192 << 20), env=BOUNDED_ENV, timeout=300)
+    assert r.status == 0, r.err[-2000:]
+    px, attrs = read(tmp_path / "4096_height.exr")
+    assert px.shape == (4096, 4096, 1) and px.min() == 0.0 and px.max() == 1.0
+    assert sorted(os.listdir(tmp_path)) == ["4096_height.exr", "64_height.exr", "ramp.mat"]     # no spool left
