@@ -158,6 +158,17 @@ def test_combinations_that_make_no_sense_are_usage_errors(kind, asked, words):
     assert [x.code for x in d] == ["E901"] and words in d[0].message
 
 
+def test_a_mipmap_above_the_limit_is_refused_naming_it():
+    from matc.limits import MAX_MIPMAP_PIXELS
+    assert choose_encoding("tx", "color", size=(8192, 8192)).mipmap         # at the limit: made
+    for kind, mipmap in (("tx", False), ("exr", True)):
+        with pytest.raises(MatcError) as e:
+            choose_encoding(kind, "color", mipmap=mipmap, size=(16384, 16384))
+        msg = e.value.diagnostics[0].message
+        assert e.value.diagnostics[0].code == "E901" and str(MAX_MIPMAP_PIXELS) in msg and "16384x16384" in msg
+    assert not choose_encoding("exr", "color", size=(16384, 16384)).mipmap  # streamed: no limit
+
+
 def test_every_problem_of_one_request_is_reported():
     with pytest.raises(MatcError) as e:
         choose_encoding("png", "data", pixel_type="float", compression="piz")
@@ -193,6 +204,9 @@ def run(*args):
     ("a.jpg", []),
     ("a.png", ["--format", "half"]),            # the old spelling of --pixel-type is checked alike
     ("a.tif", ["--compression", "piz"]),
+    ("a.tx", ["--size", "8193x8192"]),          # make_texture's whole image: matc.limits.MAX_MIPMAP_PIXELS
+    ("a.exr", ["--size", "16384", "--mipmap"]),
+    ("{map}.exr", ["--size", "16384", "--mipmap", "--map", "color", "--map", "height"]),
 ])
 def test_cli_refuses_nonsense_with_exit_2_and_writes_nothing(tmp_path, out, options):
     r = run("bake", MARBLE, "-o", str(tmp_path / out), "--size", "8", *options)

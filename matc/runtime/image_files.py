@@ -18,6 +18,7 @@ import numpy as np
 from matc import __version__
 from matc.diagnostics import MatcError, diag
 from matc.display import json_safe
+from matc.limits import MAX_MIPMAP_PIXELS
 from matc.srgb import srgb_encode
 from matc.system.atomic import write_error
 
@@ -96,10 +97,13 @@ def _choice(what: str, value, allowed: tuple, kind: str) -> list:
 
 
 def choose_encoding(kind: str, role: str, *, bits: Optional[int] = None, pixel_type: Optional[str] = None,
-                    compression: Optional[str] = None, mipmap: bool = False) -> Encoding:
+                    compression: Optional[str] = None, mipmap: bool = False,
+                    size: Optional[tuple] = None) -> Encoding:
     """The encoding of a ``kind`` file holding a ``role`` map, from what was
     asked (None: the kind's default).  A request the kind cannot honour, or
-    two that contradict each other, is E901 (a usage error), never ignored."""
+    two that contradict each other, is E901 (a usage error), never ignored;
+    so is a mip-mapped file of ``size`` (width, height) above
+    MAX_MIPMAP_PIXELS, which make_texture would need whole in memory."""
     if role not in ROLES:
         raise ValueError(f"role must be one of {ROLES}, not {role!r}")
     bad = _choice("--bits", bits, BITS[kind], kind) + _choice("--pixel-type", pixel_type, PIXEL_TYPES[kind], kind)
@@ -109,6 +113,11 @@ def choose_encoding(kind: str, role: str, *, bits: Optional[int] = None, pixel_t
                    "the other a float pixel)")
     if mipmap and kind not in MIPMAPPED:
         bad.append(f"--mipmap does not apply to .{kind} files (it writes .exr or .tx)")
+    elif (mipmap or kind == "tx") and size is not None and size[0] * size[1] > MAX_MIPMAP_PIXELS:
+        asked = ".tx" if kind == "tx" else "--mipmap"
+        bad.append(f"{asked} at {size[0]}x{size[1]}: a mip-mapped texture is made whole in memory (about 30 "
+                   f"bytes a pixel), so it has at most {MAX_MIPMAP_PIXELS} pixels (8192x8192); a .exr or .tif "
+                   f"without --mipmap is written in bands at any size")
     if bad:
         raise MatcError([diag("E901", m) for m in bad])
     chosen = pixel_type or (f"uint{bits}" if bits else DEFAULT_PIXEL_TYPE[kind])
@@ -170,7 +179,8 @@ def image_spec(encoding: Encoding, channels: tuple, width: int, height: int, met
 class ImageWriter:
     """Scanlines into ``tmp`` (the temporary file); errors name ``path``, the
     output.  A mip-mapped file is gathered in memory (make_texture needs the
-    whole image) and made at close."""
+    whole image; choose_encoding refuses one above MAX_MIPMAP_PIXELS) and
+    made at close."""
 
     def __init__(self, tmp: str, path: str, encoding: Encoding, channels: tuple, width: int, height: int,
                  meta: dict):
