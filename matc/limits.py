@@ -38,6 +38,10 @@ MAX_MIPMAP_PIXELS = 8192 * 8192
 #: Side of a preview, which holds its whole image (float64 RGB, 24 bytes a
 #: pixel: 400 MB at this size).
 MAX_PREVIEW_SIZE = 4096
+#: Width of a contact sheet (matc preview --sheet): it is written a row of
+#: tiles at a time, each row held whole as display values (3 bytes a pixel:
+#: 220 MiB for a row of 4096-pixel tiles at this width) besides one preview.
+MAX_SHEET_WIDTH = 16384
 #: Frames of an animated preview (matc preview --frames): each is a whole preview.
 MAX_PREVIEW_FRAMES = 600
 #: Longest diagnostic message shown (it may quote a path or a list of them).

@@ -73,6 +73,31 @@ def test_animation_frames_are_the_still_at_each_time(tmp_path):
     assert len(frames) == 3 and np.array_equal(frames[1], still)
 
 
+PLAIN = """material plain {
+    uv = geometry("map_u", "map_v", "")
+    output color(front: uv * animation("t"))
+}
+"""
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS and /proc/self/status are Linux's")
+def test_an_animation_is_written_frame_by_frame_in_the_memory_of_one(tmp_path):
+    # every frame was held to the end (27 bytes a pixel a frame: 150 MiB more
+    # for these 64 frames): each is now encoded and let go before the next
+    from robust_support import BOUNDED_ENV, run_subprocess, vm_peak
+    src = tmp_path / "plain.mat"
+    src.write_text(PLAIN)
+
+    def argv(frames):
+        return ["preview", str(src), "-o", str(tmp_path / f"{frames}.gif"), "--size", "288", "--samples", "1",
+                "--animate", "0:1", "--frames", str(frames)]
+    small = vm_peak(argv(2))
+    r = run_subprocess(argv(64), memory_bytes=small + (48 << 20), env=BOUNDED_ENV, timeout=300)
+    assert r.status == 0, r.err[-2000:]
+    n, spec, centres = frames_of(tmp_path / "64.gif")
+    assert n == 64 and (spec.width, spec.height) == (288, 288) and len(set(centres)) > 32
+
+
 @pytest.mark.parametrize("args, words", [
     (("-o", "x.png", "--animate", "0:1"), "a .gif"),
     (("-o", "x.gif", "--animate", "1:0"), "START < END"),
@@ -117,6 +142,43 @@ def test_sheet_of_a_directory_tiles_each_material_with_its_label(tmp_path):
         assert strip.max() > 150                            # the label's text is drawn in the strip
     empty = px[lay["origins"][1][1] + 60:, 40:]           # the missing fourth tile stays background
     assert (empty == round(pv.SHEET_BACKGROUND * 255)).all()
+
+
+def test_sheet_columns_are_never_more_than_its_tiles():
+    # --columns 256 of one 4096² tile made a canvas of 256 tiles (13.2 GiB) up front
+    lay = pv.sheet_layout(1, (4096, 4096), columns=256)
+    assert (lay["columns"], lay["width"]) == (1, 4096) and not pv.sheet_problems(lay)
+    assert pv.sheet_layout(5, (10, 10), columns=3)["columns"] == 3
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS and /proc/self/status are Linux's")
+def test_a_sheet_is_written_a_row_of_tiles_at_a_time(tmp_path):
+    # one 2048² tile on 256 columns allocated a 3.5 GiB canvas; the sheet was
+    # also held whole, and again as float for its labels (15 bytes a pixel)
+    from robust_support import BOUNDED_ENV, run_subprocess, vm_peak
+    (tmp_path / "one.mat").write_text(PLAIN.replace("plain", "one"))
+
+    def argv(n):
+        return ["preview", "--sheet", str(tmp_path / f"{n}.png"), str(tmp_path / "one.mat"), "--size", str(n),
+                "--samples", "1", "--columns", "256"]
+    small = vm_peak(argv(64))
+    r = run_subprocess(argv(2048), memory_bytes=small + (512 << 20), env=BOUNDED_ENV, timeout=300)
+    assert r.status == 0, r.err[-2000:]
+    spec, px = read(tmp_path / "2048.png")
+    assert spec.width == 2048 and spec.height == 2048 + 204
+    assert spec.get_string_attribute("matc:sheet") == "one"
+
+
+def test_a_sheet_too_wide_is_refused_before_any_tile(tmp_path):
+    from matc.limits import MAX_SHEET_WIDTH
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    for i in range(5):
+        (lib / f"m{i}.mat").write_text(f"material m{i} {{ output color(front: #808080) }}\n", encoding="utf-8")
+    r = matc("preview", "--sheet", str(tmp_path / "s.png"), str(lib), "--size", "4096", "--columns", "5",
+             text=True)
+    assert r.returncode == 2 and "20480 pixels wide" in r.stderr and str(MAX_SHEET_WIDTH) in r.stderr
+    assert "[E901]" in r.stderr and not (tmp_path / "s.png").exists()
 
 
 def test_sheet_with_a_broken_material_writes_nothing(tmp_path):

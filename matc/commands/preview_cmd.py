@@ -7,7 +7,7 @@ import math
 import click
 
 from matc import api
-from matc.limits import MAX_PREVIEW_FRAMES, MAX_PREVIEW_SIZE, MAX_SAMPLES
+from matc.limits import MAX_PREVIEW_FRAMES, MAX_PREVIEW_SIZE, MAX_SAMPLES, MAX_SHEET_WIDTH
 from matc.runtime.tonemap import DEFAULT_CONFIG, DEFAULT_DISPLAY, DEFAULT_VIEW, DisplayTransform
 from matc.commands.common import show
 from matc.commands.options import (FINITE, INPUT_KINDS, LABEL_RENAMES, SIZE, RenamedOptions, color_option,
@@ -40,7 +40,9 @@ class Span(click.ParamType):
 @click.option("--sheet", type=click.Path(dir_okay=False),
               help="Instead of -o: a contact sheet (.png) of every material of FILES (files or directories), "
                    "each tile labelled with its name.")
-@click.option("--columns", type=click.IntRange(1, 256), help="Tiles across a --sheet (default: a square grid).")
+@click.option("--columns", type=click.IntRange(1, 256),
+              help=f"Tiles across a --sheet (default: a square grid; at most the tiles, and {MAX_SHEET_WIDTH} "
+                   "pixels across).")
 @click.option("-m", "--material", help="Which material of FILE (needed when it has several).")
 @click.option("--label", "label", default="color", show_default=True, help="Output label to show.")
 @click.option("--size", type=SIZE, default="256", show_default=True,

@@ -48,10 +48,11 @@ are written atomically.
 """
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Optional
+from typing import Iterable, Iterator, Optional
 
 import numpy as np
 
@@ -63,7 +64,7 @@ from matc.diagnostics import MatcError, diag
 from matc.display import display
 from matc.runtime.evaluate import evaluate, image_size_problems, needed, output_root, sample_offsets
 from matc.ir.fragments import Animation, Geometry, Material, Transparency
-from matc.limits import MAX_PREVIEW_FRAMES as MAX_FRAMES, MAX_PREVIEW_SIZE
+from matc.limits import MAX_IMAGE_SIDE, MAX_PREVIEW_FRAMES as MAX_FRAMES, MAX_PREVIEW_SIZE, MAX_SHEET_WIDTH
 
 VIEW_HALF = 1.15            # half the image's extent in world units: a margin around the sphere
 CHECKER_CELLS = 8           # checker cells across the image
@@ -322,10 +323,13 @@ def see_backdrop(material: Material, output: str, side: str, context: BakeContex
 # --------------------------------------------------------------------------- rendering
 
 
-def render(material: Material, settings: PreviewSettings = PreviewSettings(),
-           context: Optional[BakeContext] = None) -> np.ndarray:
-    """The preview's linear colour, (height, width, 3) float64; NaN pixels are NAN_COLOR.
-    Raises MatcError for what the context lacks (E700/E703) or a missing output (E701)."""
+def preview_checks(material: Material, settings: PreviewSettings, context: Optional[BakeContext] = None) -> None:
+    """What :func:`render` refuses before its first pixel (MatcError), checked without rendering."""
+    _prepared(material, settings, context)
+
+
+def _prepared(material: Material, settings: PreviewSettings, context: Optional[BakeContext]) -> tuple:
+    """(the preview's context, front, back, cut open, {side: (material, swapped)}), or MatcError."""
     from matc.runtime.evaluate import check_context
     settings.check()
     context = preview_context(context)
@@ -334,7 +338,6 @@ def render(material: Material, settings: PreviewSettings = PreviewSettings(),
         raise MatcError([diag("E701", f"output '{settings.output}' of material '{material.name}' has neither "
                                       f"a front nor a back: there is nothing to preview", material.span)])
     cut = settings.cutaway == "always" or (settings.cutaway == "auto" and has_front and has_back)
-    dt = PRECISIONS[settings.precision]
     prepared = {}
     diags = []
     for side, has in (("front", has_front), ("back", has_back)):
@@ -346,6 +349,15 @@ def render(material: Material, settings: PreviewSettings = PreviewSettings(),
     diags += [d for d in environment_problems(context) if d not in diags]
     if diags:
         raise MatcError(diags)
+    return context, has_front, has_back, cut, prepared
+
+
+def render(material: Material, settings: PreviewSettings = PreviewSettings(),
+           context: Optional[BakeContext] = None) -> np.ndarray:
+    """The preview's linear colour, (height, width, 3) float64; NaN pixels are NAN_COLOR.
+    Raises MatcError for what the context lacks (E700/E703) or a missing output (E701)."""
+    context, has_front, has_back, cut, prepared = _prepared(material, settings, context)
+    dt = PRECISIONS[settings.precision]
     (size, height), k2 = settings.shape, settings.samples
     out = np.empty((height, size, 3), dtype=np.float64)
     step = max(1, BAND_SAMPLES // (size * k2))
@@ -393,13 +405,35 @@ def image_kind(path: str) -> str:
                                   f".png, .exr or .gif")])
 
 
-def _write(frames: list, path: str, fmt, attributes: dict) -> None:
-    """Write ``frames`` ((H, W, 3) arrays of ``fmt``; several: subimages, the
-    frames of a GIF) to ``path`` atomically, with ``attributes`` and the
-    matc version as its only metadata."""
+def _write(frames: Iterable, path: str, fmt, attributes: dict, *, count: int = 1) -> None:
+    """Write ``count`` frames ((H, W, 3) arrays of ``fmt``; several: subimages,
+    the frames of a GIF) to ``path`` atomically, with ``attributes`` and the
+    matc version as its only metadata.  ``frames`` may be made as they are
+    written (a generator): one frame is held at a time, whatever the count."""
     import OpenImageIO as oiio
-    h, w = frames[0].shape[:2]
-    spec = oiio.ImageSpec(w, h, 3, fmt)
+    frames = iter(frames)
+    first = next(frames)
+    h, w = first.shape[:2]
+    spec = _spec(w, h, fmt, attributes)
+    with atomic_path(path) as tmp:      # E900 for what cannot be written, naming ``path``
+        out = oiio.ImageOutput.create(tmp)
+        if out is None or not out.open(tmp, [spec] * count if count > 1 else spec):
+            msg = (out.geterror() if out is not None else oiio.geterror()) or "unknown error"
+            raise write_error(path, msg.strip())
+        ok = out.write_image(np.ascontiguousarray(first))
+        del first
+        for frame in frames:
+            ok = ok and out.open(tmp, spec, "AppendSubimage")
+            ok = ok and out.write_image(np.ascontiguousarray(frame))
+        err = out.geterror()
+        if not out.close() or not ok:
+            raise write_error(path, (err or out.geterror() or "unknown error").strip())
+
+
+def _spec(width: int, height: int, fmt, attributes: dict):
+    """The ImageSpec of an RGB preview of ``fmt`` pixels with ``attributes``."""
+    import OpenImageIO as oiio
+    spec = oiio.ImageSpec(width, height, 3, fmt)
     spec.channelnames = ("R", "G", "B")
     spec.attribute("Software", f"matc {__version__}")
     for key, value in attributes.items():
@@ -407,19 +441,8 @@ def _write(frames: list, path: str, fmt, attributes: dict) -> None:
             spec.attribute(key, oiio.TypeDesc("rational"), value)
         else:
             spec.attribute(key, value)
-    with atomic_path(path) as tmp:      # E900 for what cannot be written, naming ``path``
-        out = oiio.ImageOutput.create(tmp)
-        if out is None or not out.open(tmp, [spec] * len(frames) if len(frames) > 1 else spec):
-            msg = (out.geterror() if out is not None else oiio.geterror()) or "unknown error"
-            raise write_error(path, msg.strip())
-        ok = True
-        for i, frame in enumerate(frames):
-            if i:
-                ok = ok and out.open(tmp, spec, "AppendSubimage")
-            ok = ok and out.write_image(np.ascontiguousarray(frame))
-        err = out.geterror()
-        if not out.close() or not ok:
-            raise write_error(path, (err or out.geterror() or "unknown error").strip())
+    spec.attribute("DateTime", "")      # OpenImageIO would stamp an EXR with the time: previews are deterministic
+    return spec
 
 
 def write_image(pixels: np.ndarray, path: str, metadata: Optional[dict] = None,
@@ -431,32 +454,35 @@ def write_image(pixels: np.ndarray, path: str, metadata: Optional[dict] = None,
     write_frames([pixels], path, metadata, display)
 
 
-def write_frames(frames: list, path: str, metadata: Optional[dict] = None,
-                 display: Optional[DisplayTransform] = None, fps: Optional[float] = None) -> None:
+def write_frames(frames: Iterable, path: str, metadata: Optional[dict] = None,
+                 display: Optional[DisplayTransform] = None, fps: Optional[float] = None,
+                 count: Optional[int] = None) -> None:
     """Write linear frames as one image (one frame) or an animated GIF of
-    ``fps`` frames a second."""
+    ``fps`` frames a second.  ``frames``: a list, or ``count`` frames made
+    as they are written (each is encoded and let go before the next)."""
     import OpenImageIO as oiio
     import fractions
     kind = image_kind(path)
+    count = len(frames) if count is None else count
     attrs = dict(metadata or {})
     if kind == "exr":
-        if len(frames) > 1:
+        if count > 1:
             raise MatcError([diag("E901", f"an animated preview is a .gif, not {path}")])
         attrs["compression"] = "zip"
-        return _write([np.asarray(frames[0], dtype=np.float32)], path, oiio.HALF, attrs)
+        return _write((np.asarray(f, dtype=np.float32) for f in frames), path, oiio.HALF, attrs)
     if display is None:
-        data = [srgb_bytes(f) for f in frames]
+        data = (srgb_bytes(f) for f in frames)
         attrs["oiio:ColorSpace"] = "sRGB"
     else:
-        data = [display.apply(f) for f in frames]
+        data = (display.apply(f) for f in frames)
         attrs.update(display.metadata())
     if kind == "gif" and fps is not None:
         rate = fractions.Fraction(fps).limit_denominator(1000)
         attrs["FramesPerSecond"] = (max(rate.numerator, 1), rate.denominator)
         attrs["gif:LoopCount"] = 0          # loop for ever
-    elif len(frames) > 1:
+    elif count > 1:
         raise MatcError([diag("E901", f"an animated preview is a .gif, not {path}")])
-    _write(data, path, oiio.UINT8, attrs)
+    _write(data, path, oiio.UINT8, attrs, count=count)
 
 
 def animated(material: Material) -> bool:
@@ -466,25 +492,37 @@ def animated(material: Material) -> bool:
 
 def render_frames(material: Material, settings: PreviewSettings, context: Optional[BakeContext] = None) -> list:
     """The linear frames of ``settings.animate`` (one frame at the context's
-    time without it)."""
+    time without it), all in memory: :func:`frames_of` makes them one at a time."""
+    return list(frames_of(material, settings, context))
+
+
+def frames_of(material: Material, settings: PreviewSettings, context: Optional[BakeContext] = None) -> Iterator:
+    """The linear frames of ``settings.animate`` (one frame at the context's
+    time without it), each rendered when it is asked for."""
     if settings.animate is None:
-        return [render(material, settings, context)]
+        yield render(material, settings, context)
+        return
     context = context or BakeContext()
-    return [render(material, settings, context.replace(time=t)) for t in settings.animate.times()]
+    for t in settings.animate.times():
+        yield render(material, settings, context.replace(time=t))
 
 
 def preview_to_file(material: Material, path: str, settings: PreviewSettings = PreviewSettings(),
                     context: Optional[BakeContext] = None) -> np.ndarray:
     """Render and write a preview (an animated GIF with ``settings.animate``);
-    returns the linear pixels (of the first frame)."""
+    returns the linear pixels (of the first frame).  An animation's frames
+    are written as they are rendered: its memory is a frame's (about 30
+    bytes a pixel), whatever the count."""
     kind = image_kind(path)       # a bad extension is a usage error before any work
     if settings.animate is not None and kind != "gif":
         raise MatcError([diag("E901", f"an animated preview is written as a .gif, not '{path}'")])
-    frames = render_frames(material, settings, context)
     a = settings.animate
+    frames = frames_of(material, settings, context)
+    first = next(frames)            # the checks (E700, E701, E703) fail here, before the file is opened
     fps = None if a is None else a.frames / (a.end - a.start)
-    write_frames(frames, path, {"matc:material": material.name}, settings.display, fps)
-    return frames[0]
+    write_frames(itertools.chain([first], frames), path, {"matc:material": material.name}, settings.display, fps,
+                 count=1 if a is None else a.frames)
+    return first
 
 
 # --------------------------------------------------------------------------- contact sheets
@@ -496,15 +534,31 @@ SHEET_FONT = "DroidSans"    # bundled with OpenImageIO's Python wheels
 
 def sheet_layout(count: int, tile: tuple[int, int], columns: Optional[int] = None) -> dict:
     """Where each of ``count`` tiles of ``tile`` (W, H) pixels goes: columns
-    (default the smallest c with c >= rows), the label strip's height, and each
-    tile's (x, y) origin, in reading order."""
+    (default the smallest c with c >= rows; never more than the tiles, as
+    empty columns would only widen the sheet), the label strip's height, and
+    each tile's (x, y) origin, in reading order."""
     w, h = tile
-    cols = columns or max(1, math.ceil(math.sqrt(count)))
+    cols = min(columns or max(1, math.ceil(math.sqrt(count))), max(1, count))
     rows = max(1, math.ceil(count / cols))
     label = max(12, h // 10)
     cell_h = h + label
     return {"columns": cols, "rows": rows, "label": label, "width": cols * w, "height": rows * cell_h,
             "origins": [((i % cols) * w, (i // cols) * cell_h) for i in range(count)]}
+
+
+def sheet_problems(layout: dict) -> list:
+    """Why a sheet of ``layout`` is not drawn: it is written a row of tiles
+    at a time, each row held whole (3 bytes a pixel), so its width is at
+    most MAX_SHEET_WIDTH; PNG takes at most MAX_IMAGE_SIDE rows."""
+    bad = []
+    if layout["width"] > MAX_SHEET_WIDTH:
+        bad.append(f"a contact sheet of {layout['columns']} columns of {layout['width'] // layout['columns']} "
+                   f"pixels is {layout['width']} pixels wide: at most {MAX_SHEET_WIDTH} (fewer --columns or a "
+                   f"smaller --size)")
+    if layout["height"] > MAX_IMAGE_SIDE:
+        bad.append(f"a contact sheet of {layout['rows']} rows is {layout['height']} pixels high: at most "
+                   f"{MAX_IMAGE_SIDE} (more --columns or a smaller --size)")
+    return bad
 
 
 def draw_labels(canvas: np.ndarray, names: list, layout: dict, tile: tuple[int, int]) -> np.ndarray:
@@ -526,7 +580,10 @@ def draw_labels(canvas: np.ndarray, names: list, layout: dict, tile: tuple[int, 
 def render_sheet(materials: list, path: str, settings: PreviewSettings = PreviewSettings(),
                  context: Optional[BakeContext] = None, columns: Optional[int] = None) -> None:
     """A contact sheet of ``materials`` to ``path`` (.png): each one's preview
-    at ``settings.shape``, labelled with its name below, in a grid."""
+    at ``settings.shape``, labelled with its name below, in a grid.  Every
+    tile is rendered before the file is opened (a material that fails writes
+    nothing) and drawn into its row as the rows are written: memory is one row
+    of tiles (3 bytes a pixel) and one preview, whatever the count."""
     import OpenImageIO as oiio
     if image_kind(path) != "png":
         raise MatcError([diag("E901", f"a contact sheet is a .png, not '{path}'")])
@@ -534,21 +591,52 @@ def render_sheet(materials: list, path: str, settings: PreviewSettings = Preview
         raise MatcError([diag("E901", "the contact sheet has no materials to show")])
     tile = settings.shape
     layout = sheet_layout(len(materials), tile, columns)
-    canvas = np.full((layout["height"], layout["width"], 3), round(SHEET_BACKGROUND * 255), dtype=np.uint8)
+    bad = sheet_problems(layout)
+    if bad:
+        raise MatcError([diag("E901", m) for m in bad])
     diags = []
-    for m, (x, y) in zip(materials, layout["origins"]):
+    for m in materials:     # the checks a render makes first, on every material, before any pixel
         try:
-            px = render(m, settings, context)
+            preview_checks(m, settings, context)
         except MatcError as e:
             diags += [d for d in e.diagnostics if d not in diags]
-            continue
-        canvas[y:y + tile[1], x:x + tile[0]] = settings.display.apply(px)
     if diags:
         raise MatcError(diags)
     names = [m.name for m in materials]
-    canvas = draw_labels(canvas, names, layout, tile)
     attrs = {"matc:sheet": " ".join(names), "matc:sheet_columns": layout["columns"], **settings.display.metadata()}
-    _write([canvas], path, oiio.UINT8, attrs)
+    cols, cell_h = layout["columns"], tile[1] + layout["label"]
+
+    def strips():
+        for r in range(layout["rows"]):
+            row = list(range(r * cols, min(len(materials), (r + 1) * cols)))
+            strip = np.full((cell_h, layout["width"], 3), round(SHEET_BACKGROUND * 255), dtype=np.uint8)
+            for i in row:
+                x = layout["origins"][i][0]
+                strip[:tile[1], x:x + tile[0]] = settings.display.apply(render(materials[i], settings, context))
+            # the labels lie in the strip below the tiles: only it goes through the text renderer
+            strip[tile[1]:] = draw_labels(strip[tile[1]:], [names[i] for i in row],
+                                          {**layout, "origins": [(layout["origins"][i][0], -tile[1]) for i in row]},
+                                          tile)
+            yield strip
+    _write_rows(strips(), path, _spec(layout["width"], layout["height"], oiio.UINT8, attrs))
+
+
+def _write_rows(strips: Iterable, path: str, spec) -> None:
+    """Write an image of ``spec`` from its ``strips`` of whole rows, top to
+    bottom, as scanlines, atomically (E900 naming ``path``)."""
+    import OpenImageIO as oiio
+    with atomic_path(path) as tmp:
+        out = oiio.ImageOutput.create(tmp)
+        if out is None or not out.open(tmp, spec):
+            msg = (out.geterror() if out is not None else oiio.geterror()) or "unknown error"
+            raise write_error(path, msg.strip())
+        y, ok = 0, True
+        for strip in strips:
+            ok = ok and out.write_scanlines(y, y + len(strip), 0, np.ascontiguousarray(strip))
+            y += len(strip)
+        err = out.geterror()
+        if not out.close() or not ok:
+            raise write_error(path, (err or out.geterror() or "unknown error").strip())
 
 
 # --------------------------------------------------------------------------- the stdlib gallery
