@@ -18,6 +18,9 @@ MAX_SHOWN_CHARS = 200
 MAX_NESTING = 100_000
 #: Texels one bitmap may declare (a VML bitmap node, a --bitmap image).
 MAX_BITMAP_TEXELS = 1 << 28
+#: Texels of an image environment (--environment image:FILE): it is held
+#: whole as float32 (384 MiB of RGB at 8192 x 4096), whatever its file's size.
+MAX_ENVIRONMENT_TEXELS = 8192 * 4096
 #: Pixels one bake, preview or bench image may have (width x height).
 MAX_IMAGE_PIXELS = 1 << 30
 #: Pixels along one side of a bake (libpng refuses sides above 1,000,000).

@@ -3,12 +3,14 @@ irradiance of an image, OpenColorIO tone mapping, bad environments."""
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
 import pytest
 from cli_support import matc
+from robust_support import run_subprocess
 from test_preview import material
 
 from matc.compiler import compile_paths
@@ -218,6 +220,49 @@ def test_bad_environment_images_are_diagnostics_and_write_nothing(tmp_path, case
     assert "[E703]" in r.stderr and "Traceback" not in r.stderr
     assert {"square": "twice as wide", "nan": "NaN"}.get(case, "cannot") in r.stderr
     assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def write_big_exr(path, width, height):
+    """A lat-long EXR of ``width`` x ``height`` half texels, a vertical ramp
+    (a small file: zip takes its rows), written in bands."""
+    spec = oiio.ImageSpec(width, height, 3, "half")
+    spec.attribute("compression", "zip")
+    o = oiio.ImageOutput.create(str(path))
+    assert o.open(str(path), spec)
+    ramp = np.linspace(0.2, 1.0, height, dtype=np.float32)
+    for y0 in range(0, height, 256):
+        band = np.broadcast_to(ramp[y0:y0 + 256, None, None], (min(256, height - y0), width, 3))
+        assert o.write_scanlines(y0, y0 + len(band), 0, np.ascontiguousarray(band))
+    o.close()
+    return str(path)
+
+
+def test_an_environment_above_the_limit_is_refused_before_its_pixels_are_read(tmp_path):
+    # a 0.8 MB EXR of 16384 x 8192: its irradiance took 16 GiB, "internal error: MemoryError" under 2 GiB
+    from matc.limits import MAX_ENVIRONMENT_TEXELS
+    env = write_big_exr(tmp_path / "big.exr", 16384, 8192)
+    out = tmp_path / "p.png"
+    r = run_subprocess(["preview", str(STDLIB / "glass.mat"), "-o", str(out), "--size", "8", "--samples", "1",
+                        "--environment", f"image:{env}"], memory_bytes=2 << 30, timeout=120)
+    err = r.err.decode()
+    assert r.status == 2 and "[E703]" in err and "16384x8192" in err and str(MAX_ENVIRONMENT_TEXELS) in err, err
+    assert not out.exists()
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS and /proc/self/status are Linux's")
+def test_a_large_environment_is_read_and_integrated_in_bands(tmp_path):
+    # 4096 x 2048: the irradiance's terms over the whole image took some 100
+    # bytes a texel (800 MiB) and the read held the image twice; now a band's
+    from robust_support import BOUNDED_ENV, vm_peak
+    small = write_big_exr(tmp_path / "small.exr", 64, 32)
+    big = write_big_exr(tmp_path / "big.exr", 4096, 2048)
+
+    def argv(env):
+        return ["preview", str(STDLIB / "glass.mat"), "-o", str(tmp_path / "p.png"), "--size", "8",
+                "--samples", "1", "--environment", f"image:{env}"]
+    base = vm_peak(argv(small))
+    r = run_subprocess(argv(big), memory_bytes=base + (320 << 20), env=BOUNDED_ENV, timeout=300)
+    assert r.status == 0, r.err[-2000:]
 
 
 def test_a_good_user_environment_changes_the_picture(tmp_path):

@@ -195,8 +195,8 @@ class _ContextScene(Scene):
         return self._image(self.ctx.environment.file or "")
 
     def environment_irradiance(self) -> tuple:
-        from matc.runtime.evaluate import image_irradiance, load_image
-        return image_irradiance(load_image(self.ctx.environment.file or ""))
+        from matc.runtime.evaluate import image_irradiance, load_environment
+        return image_irradiance(load_environment(self.ctx.environment.file or ""))
 
     def bitmap(self, frag) -> tuple:
         names = (frag.layer_r, frag.layer_g, frag.layer_b)

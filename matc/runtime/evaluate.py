@@ -11,6 +11,7 @@ API (stable; ``matc bake``, ``matc preview`` and ``matc bench`` build on it)::
     check_context(material, output, side, context, points=None) -> list[Diagnostic]
     output_root(material, output, side) -> fragment id   # raises MatcError E701
     load_image(path) -> Image                              # raises MatcError E703
+    load_environment(path) -> Image                        # the same, at most MAX_ENVIRONMENT_TEXELS
     environment_along(context, directions) -> np.ndarray   # what reflection sees along each
 
 ``points`` maps names to per-point values.  Scalars are arrays of shape (N,)
@@ -67,7 +68,7 @@ import numpy as np
 from matc.runtime.context import BakeContext, bake_directions, normalize
 from matc.diagnostics import Diagnostic, MatcError, diag
 from matc.display import display
-from matc.limits import MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, MAX_ROW_SAMPLES, MAX_SAMPLES
+from matc.limits import MAX_ENVIRONMENT_TEXELS, MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, MAX_ROW_SAMPLES, MAX_SAMPLES
 from matc.ir.fragments import Fragment, FragmentType, Geometry, Light, Material, Reflection, Texture, Transparency
 from matc.passes.fold import known_constants
 from matc.runtime.noise import NoiseMath
@@ -120,8 +121,15 @@ def srgb_to_linear(c):
 _IMAGES: dict = {}
 
 
-def load_image(path: str) -> Image:
-    """Read an image with OpenImageIO (any format it reads); cached by path and mtime."""
+def load_environment(path: str) -> Image:
+    """An image environment (load_image): at most MAX_ENVIRONMENT_TEXELS, E703 above."""
+    return load_image(path, max_texels=MAX_ENVIRONMENT_TEXELS, what="environment")
+
+
+def load_image(path: str, *, max_texels: Optional[int] = None, what: str = "image") -> Image:
+    """Read an image with OpenImageIO (any format it reads); cached by path and
+    mtime.  One of more than ``max_texels`` texels is E703 once its header is
+    read, before its pixels are (they are held as float32)."""
     from matc.display import display_path
     shown = display_path(path)      # a scene file may name anything, control characters included
     try:
@@ -134,6 +142,7 @@ def load_image(path: str) -> Image:
     key = (os.path.abspath(path), st.st_mtime_ns, st.st_size)
     got = _IMAGES.get(key)
     if got is not None:
+        _check_texels(shown, got.pixels.shape[1], got.pixels.shape[0], max_texels, what)
         return got
     import OpenImageIO as oiio
     inp = oiio.ImageInput.open(path)
@@ -142,17 +151,18 @@ def load_image(path: str) -> Image:
         raise MatcError([diag("E703", f"cannot read image {shown}: {display(msg.strip())}")])
     try:
         spec = inp.spec()
-        px = inp.read_image(0, 0, 0, spec.nchannels, "float")
+        _check_texels(shown, spec.width, spec.height, max_texels, what)
+        px = _read_pixels(inp, spec)
     finally:
         inp.close()
     if px is None:
         raise MatcError([diag("E703", f"cannot decode image {path}")])
-    px = np.asarray(px, dtype=np.float32).reshape(spec.height, spec.width, spec.nchannels)
     names = tuple(spec.channelnames) or tuple(str(i) for i in range(spec.nchannels))
     cs = (spec.get_string_attribute("oiio:ColorSpace") or "").lower()
     integer = str(spec.format) in ("uint8", "uint16", "int8", "int16")
     if integer and "srgb" in cs:
-        px = px.copy()
+        if not px.flags.writeable:
+            px = px.copy()
         for c, name in enumerate(names):
             if name.upper() != "A":
                 px[..., c] = srgb_to_linear(px[..., c])
@@ -161,6 +171,33 @@ def load_image(path: str) -> Image:
         _IMAGES.clear()
     _IMAGES[key] = img
     return img
+
+
+def _read_pixels(inp, spec) -> Optional[np.ndarray]:
+    """The image's pixels as (height, width, channels) float32, or None.  A
+    scanline image is read in bands of rows into the one array (read_image
+    would hold the image twice: its own buffer, then numpy's copy)."""
+    if spec.tile_width or spec.depth > 1 or spec.height * spec.width <= (1 << 20):
+        px = inp.read_image(0, 0, 0, spec.nchannels, "float")
+        return None if px is None else np.asarray(px, dtype=np.float32).reshape(spec.height, spec.width,
+                                                                                 spec.nchannels)
+    px = np.empty((spec.height, spec.width, spec.nchannels), dtype=np.float32)
+    step = max(1, (1 << 20) // spec.width)
+    for y0 in range(spec.y, spec.y + spec.height, step):
+        y1 = min(spec.y + spec.height, y0 + step)
+        band = inp.read_scanlines(0, 0, y0, y1, 0, 0, spec.nchannels, "float")
+        if band is None:
+            return None
+        px[y0 - spec.y:y1 - spec.y] = np.asarray(band, dtype=np.float32).reshape(y1 - y0, spec.width, -1)
+    return px
+
+
+def _check_texels(shown: str, width: int, height: int, max_texels: Optional[int], what: str) -> None:
+    if max_texels is not None and width * height > max_texels:
+        side = math.isqrt(max_texels // 2)
+        raise MatcError([diag("E703", f"{what} {shown} is {width}x{height}, {width * height} texels: at most "
+                                      f"{max_texels} ({2 * side}x{side}), as it is held in memory as float; "
+                                      f"scale it down")])
 
 
 _IRRADIANCE: dict = {}      # id(image) -> (image, its coefficients)
@@ -262,7 +299,7 @@ def check_context(material: Material, output: str, side: str, context: BakeConte
             env_needed = True
     if env_needed and context.environment.kind == "image":
         try:
-            load_image(context.environment.file or "")
+            load_environment(context.environment.file or "")
         except MatcError as e:
             diags.extend(e.diagnostics)
     return diags
@@ -389,12 +426,12 @@ class _Evaluator(NoiseMath):
         return self.cvec(self.ctx.environment.ground)
 
     def env_bitmap(self):
-        img = load_image(self.ctx.environment.file or "")
+        img = load_environment(self.ctx.environment.file or "")
         return img, ((0, 1, 2) if img.pixels.shape[2] >= 3 else (0, 0, 0))
 
     def env_irradiance(self):
         """The image's irradiance coefficients, in float64, each rounded once."""
-        return tuple(self.cvec(k) for k in image_irradiance(load_image(self.ctx.environment.file or "")))
+        return tuple(self.cvec(k) for k in image_irradiance(load_environment(self.ctx.environment.file or "")))
 
     # atan2 and asin (an image environment's look-up) are taken in float64 and
     # rounded once: numpy's float32 loops for them differ in the last bit

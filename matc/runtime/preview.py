@@ -157,16 +157,17 @@ def environment_problems(context: BakeContext) -> list:
     if env.kind != "image":
         return []
     from matc.display import display_path
-    from matc.runtime.evaluate import load_image
+    from matc.runtime.evaluate import load_environment
     try:
-        img = load_image(env.file or "")
+        img = load_environment(env.file or "")
     except MatcError as e:
         return list(e.diagnostics)
     shown = display_path(env.file)
     if img.width != 2 * img.height:
         return [diag("E703", f"environment {shown} is {img.width}x{img.height}: a latitude-longitude "
                              f"(equirectangular) image is twice as wide as it is high")]
-    bad = int(np.count_nonzero(~np.isfinite(img.pixels)))
+    step = max(1, (1 << 20) // max(1, img.width))      # in bands of rows: no mask the size of the image
+    bad = sum(int(np.count_nonzero(~np.isfinite(img.pixels[y:y + step]))) for y in range(0, img.height, step))
     if bad:
         return [diag("E703", f"environment {shown} has {bad} NaN or infinite channel values; "
                              f"an environment's radiance must be finite")]
