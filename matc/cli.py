@@ -97,6 +97,17 @@ def _error(message: str, code: str = "E900") -> None:
     click.echo(f"matc: error: {display(message, limit=None)} [{code}]", err=True)
 
 
+def _memory_limit() -> str:
+    """' (this process may use N MiB: RLIMIT_AS)' where an address-space limit
+    is set; '' otherwise, and where there is no resource module (Windows)."""
+    try:
+        import resource
+        soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+    except (ImportError, AttributeError, OSError, ValueError):
+        return ""
+    return "" if soft in (resource.RLIM_INFINITY, -1) else f" (this process may use {soft >> 20} MiB: RLIMIT_AS)"
+
+
 def _interrupted(signum: int) -> int:
     from matc.system.atomic import Interrupted
     e = Interrupted(signum)
@@ -148,6 +159,13 @@ def _run(argv) -> int:
         else:
             from matc.display import display_path
             _error(f"{display_path(e.filename)}: {e.strerror or e}")
+        rc = EXIT_TROUBLE
+    except MemoryError:
+        if os.environ.get("MATC_DEBUG"):
+            raise
+        # what scales with a size is streamed or refused up front (matc.limits); this is the rest
+        _error(f"out of memory{_memory_limit()}: what each size needs is in matc-bake(1) and matc-preview(1)",
+               "E901")
         rc = EXIT_TROUBLE
     except Exception as e:  # never a traceback, unless asked for
         if os.environ.get("MATC_DEBUG"):

@@ -575,3 +575,19 @@ def test_atomic_output_gets_the_usual_file_mode(tmp_path):
     umask = os.umask(0)
     os.umask(umask)
     assert (out.stat().st_mode & 0o777) == (0o666 & ~umask)
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS and /proc/self/status are Linux's")
+def test_running_out_of_memory_is_a_clear_error_naming_the_limit(tmp_path):
+    # a 4096² preview holds its image (matc-preview(1)): 128 MiB more than an 8² one's peak is not enough
+    from robust_support import BOUNDED_ENV, run_subprocess, vm_peak
+
+    def argv(n):
+        return ["preview", str(STDLIB / "plain_gray.mat"), "-o", str(tmp_path / f"{n}.png"), "--size", str(n),
+                "--samples", "1"]
+    limit = vm_peak(argv(8)) + (128 << 20)
+    r = run_subprocess(argv(4096), memory_bytes=limit, env=BOUNDED_ENV, timeout=300)
+    err = r.err.decode()
+    assert r.status == 2 and "internal error" not in err and "Traceback" not in err, err
+    assert f"out of memory (this process may use {limit >> 20} MiB: RLIMIT_AS)" in err and "[E901]" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["8.png"]
