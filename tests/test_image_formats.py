@@ -207,6 +207,7 @@ def run(*args):
     ("a.tx", ["--size", "8193x8192"]),          # make_texture's whole image: matc.limits.MAX_MIPMAP_PIXELS
     ("a.exr", ["--size", "16384", "--mipmap"]),
     ("{map}.exr", ["--size", "16384", "--mipmap", "--map", "color", "--map", "height"]),
+    ("{map}.tx", ["--size", "8192", "--map", "color", "--map", "height"]),     # each alone would be made
 ])
 def test_cli_refuses_nonsense_with_exit_2_and_writes_nothing(tmp_path, out, options):
     r = run("bake", MARBLE, "-o", str(tmp_path / out), "--size", "8", *options)
