@@ -10,10 +10,10 @@ the children so far, and the cases run in order of size).  The first row,
 "start", is a child that bakes 16 x 16 pixels: the interpreter and the
 imports (numpy, OpenImageIO), which every case pays once.  Per case and size
 it prints the peak, the peak above start in bytes a pixel (a frame's pixels
-for an animation, the sheet's for a sheet), and the ratio of each peak above
-start to that of the smallest size: a streamed case stays near 1.0x however
-large it grows, one that holds its image grows with its pixels (4x a
-doubling of the side).  A refusal (exit 2, before any work) prints as such.
+for an animation, the tiles' for a sheet), and the ratio of each peak to
+that of the case's smallest size: a streamed case stays near 1.0x however
+large it grows, one that holds its image grows with its pixels (towards 4x
+a doubling of the side).  A refusal (exit 2, before any work) prints as such.
 
 The material is a noise, a ramp and a light (bench_maps'), with one sample
 a pixel, the numpy engine and no band workers (MATC_BAKE_PROCESSES=1: a
@@ -129,9 +129,9 @@ def report(rows: list) -> None:
             print(f"{r['case']:<10} {what:<38} {r['size']:>6}   refused (exit {r['rc']}): {r['error'][:90]}")
             continue
         above = max(0, r["peak"] - start)
-        base = first.setdefault(r["case"], above or 1)
+        base = first.setdefault(r["case"], r["peak"])
         print(f"{r['case']:<10} {what:<38} {r['size']:>6} {r['peak'] / 2**20:9.0f} {above / r['pixels']:8.2f} "
-              f"{above / base:5.2f}x")
+              f"{r['peak'] / base:5.2f}x")
 
 
 def main(argv=None) -> int:
