@@ -24,6 +24,10 @@ DEFAULT_VIEW = "ACES 2.0 - SDR 100 nits (Rec.709)"
 SCENE_SPACE = "Linear Rec.709 (sRGB)"       # what the evaluator's numbers are
 
 
+#: Pixels a display transform converts at once (DisplayTransform.apply).
+BAND_PIXELS = 1 << 18
+
+
 @dataclass(frozen=True)
 class DisplayTransform:
     config: str = DEFAULT_CONFIG
@@ -60,7 +64,19 @@ class DisplayTransform:
 
     def apply(self, linear):
         """(H, W, 3) linear -> (H, W, 3) uint8 display code values: OIIO's
-        ociodisplay, then OIIO's own conversion to 8 bits."""
+        ociodisplay, then OIIO's own conversion to 8 bits.  Per pixel, so it
+        runs over bands of BAND_PIXELS: its float copies (some 50 bytes a
+        pixel) stay a band's, not the image's."""
+        import numpy as np
+        linear = np.asarray(linear)
+        h, w = linear.shape[:2]
+        out = np.empty((h, w, 3), dtype=np.uint8)
+        step = max(1, BAND_PIXELS // max(1, w))
+        for y0 in range(0, h, step):
+            out[y0:y0 + step] = self._apply(linear[y0:y0 + step])
+        return out
+
+    def _apply(self, linear):
         import numpy as np
         import OpenImageIO as oiio
         px = np.ascontiguousarray(np.nan_to_num(np.asarray(linear, dtype=np.float32), nan=0.0), dtype=np.float32)
