@@ -174,3 +174,20 @@ def test_cli_bad_lists_are_usage_errors():
     for sizes in ("64y64", "64x", "0x4", ","):            # 64x64 is a size (W or WxH, as bake takes)
         r = run_cli("bench", str(STDLIB / "marble.mat"), "--sizes", sizes)
         assert r.returncode == 2 and "Traceback" not in r.stderr and "--sizes" in r.stderr, (sizes, r.stderr)
+
+
+def test_bench_memory_measures_each_case_in_a_child_of_its_own(capsys):
+    import sys
+    sys.path.insert(0, str(ROOT / "bench"))
+    try:
+        import bench_memory
+    finally:
+        sys.path.pop(0)
+    assert bench_memory.main(["--cases", "height,mipmap", "--sizes", "32,16"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("start (interpreter, imports") and "MiB" in lines[0]
+    rows = [line.split() for line in lines[2:]]
+    assert [(r[0], r[-4]) for r in rows] == [("height", "16"), ("height", "32"), ("mipmap", "16"), ("mipmap", "32")]
+    assert all(r[-1].endswith("x") and float(r[-3]) > 30 for r in rows)     # a peak in MiB: a whole interpreter
+    with pytest.raises(SystemExit):
+        bench_memory.main(["--cases", "nonsense"])
