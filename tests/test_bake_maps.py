@@ -316,3 +316,19 @@ def test_a_normalised_height_map_bakes_in_the_memory_of_a_small_one(tmp_path):
     px, attrs = read(tmp_path / "4096_height.exr")
     assert px.shape == (4096, 4096, 1) and px.min() == 0.0 and px.max() == 1.0
     assert sorted(os.listdir(tmp_path)) == ["4096_height.exr", "64_height.exr", "ramp.mat"]     # no spool left
+
+
+@pytest.mark.parametrize("height_range", ["normalized", "absolute"])
+def test_a_spooled_height_file_is_the_height_baked_to_memory(tmp_path, height_range):
+    # 256 rows are four bands: spooled, ranged and read back band by band
+    from matc.runtime.bake_set import normalized
+    options = MapOptions(height_range=height_range)
+    want = baked(NOISY, ["height"], n=256, options=options, samples=1).pixels["m"]["height"]
+    res = matc.bake_set(matc.Source(NOISY, "m.mat"), str(tmp_path / "{map}.exr"), maps=["height"],
+                        settings=small(256, samples=1), map_options=options)
+    assert res.ok, res.diagnostics
+    px, attrs = read(tmp_path / "height.exr")
+    assert np.array_equal(px, want) and os.listdir(tmp_path) == ["height.exr"]
+    lo, hi = float(attrs["matc:height_min"]), float(attrs["matc:height_max"])
+    if height_range == "absolute":
+        assert np.array_equal(normalized(px, lo, hi), baked(NOISY, ["height"], n=256, samples=1).pixels["m"]["height"])
