@@ -470,12 +470,13 @@ def write_frames(frames: Iterable, path: str, metadata: Optional[dict] = None,
         if count > 1:
             raise MatcError([diag("E901", f"an animated preview is a .gif, not {path}")])
         attrs["compression"] = "zip"
-        return _write((np.asarray(f, dtype=np.float32) for f in frames), path, oiio.HALF, attrs)
+        return _write(map(_half_input, frames), path, oiio.HALF, attrs)
+    # map, not a generator expression: that would keep each linear frame while the next one is rendered
     if display is None:
-        data = (srgb_bytes(f) for f in frames)
+        data = map(srgb_bytes, frames)
         attrs["oiio:ColorSpace"] = "sRGB"
     else:
-        data = (display.apply(f) for f in frames)
+        data = map(display.apply, frames)
         attrs.update(display.metadata())
     if kind == "gif" and fps is not None:
         rate = fractions.Fraction(fps).limit_denominator(1000)
@@ -484,6 +485,10 @@ def write_frames(frames: Iterable, path: str, metadata: Optional[dict] = None,
     elif count > 1:
         raise MatcError([diag("E901", f"an animated preview is a .gif, not {path}")])
     _write(data, path, oiio.UINT8, attrs, count=count)
+
+
+def _half_input(frame) -> np.ndarray:
+    return np.asarray(frame, dtype=np.float32)
 
 
 def animated(material: Material) -> bool:
