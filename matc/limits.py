@@ -18,6 +18,9 @@ MAX_SHOWN_CHARS = 200
 MAX_NESTING = 100_000
 #: Texels one bitmap may declare (a VML bitmap node, a --bitmap image).
 MAX_BITMAP_TEXELS = 1 << 28
+#: Texels of an image environment (--environment image:FILE): it is held
+#: whole as float32 (384 MiB of RGB at 8192 x 4096), whatever its file's size.
+MAX_ENVIRONMENT_TEXELS = 8192 * 4096
 #: Pixels one bake, preview or bench image may have (width x height).
 MAX_IMAGE_PIXELS = 1 << 30
 #: Pixels along one side of a bake (libpng refuses sides above 1,000,000).
@@ -29,9 +32,19 @@ MAX_SAMPLES = 1024
 #: measured, a band of this many points of the stdlib marble peaks at about
 #: 120 MB with two threads (2^20 points: 454 MB).
 MAX_ROW_SAMPLES = 1 << 18
+#: Pixels of a mip-mapped bake (--mipmap, .tx): OpenImageIO's make_texture
+#: takes the whole image, and holds about 30 bytes a pixel making the levels
+#: (measured: level 0 as the file's pixels, a float copy, the levels), 1.9 GiB
+#: at this size; a 16384² map would take 7.5 GiB.  Read back from a file it
+#: takes the same (make_texture reads the file whole).
+MAX_MIPMAP_PIXELS = 8192 * 8192
 #: Side of a preview, which holds its whole image (float64 RGB, 24 bytes a
 #: pixel: 400 MB at this size).
 MAX_PREVIEW_SIZE = 4096
+#: Width of a contact sheet (matc preview --sheet): it is written a row of
+#: tiles at a time, each row held whole as display values (3 bytes a pixel:
+#: 220 MiB for a row of 4096-pixel tiles at this width) besides one preview.
+MAX_SHEET_WIDTH = 16384
 #: Frames of an animated preview (matc preview --frames): each is a whole preview.
 MAX_PREVIEW_FRAMES = 600
 #: Longest diagnostic message shown (it may quote a path or a list of them).
