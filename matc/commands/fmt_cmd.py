@@ -8,11 +8,11 @@ import sys
 import click
 
 from matc import api
-from matc.diagnostics import MatcError, diag, exit_status
+from matc.diagnostics import MatcError, exit_status
 from matc.display import display_path
 from matc.commands.common import show, write_file
 from matc.commands.options import color_option
-from matc.system.inputs import not_regular
+from matc.system.inputs import not_rewritable
 
 
 #: Past this many line pairs difflib's matching takes minutes (20,000 lines
@@ -52,10 +52,8 @@ def command(files, check, show_diff, color):
     """
     changed, diags = [], []
     for path in files:
-        refused = None if check or show_diff or path == "-" else not_regular(path)
+        refused = None if check or show_diff or path == "-" else not_rewritable(path)
         if refused:     # a pipe fmt could read but never rewrite: refused before its writer is waited on
-            refused = diag("E112", f"{refused}; fmt rewrites only a regular file in place (--check and --diff "
-                                   f"read a pipe)")
             show([refused], color)
             diags.append(refused)
             continue

@@ -92,6 +92,16 @@ def not_regular(path: str) -> Optional[str]:
     return None if stat.S_ISREG(mode) else _refusal(display_path(path), mode, False)
 
 
+def not_rewritable(path: str) -> Optional[Diagnostic]:
+    """E112 when ``path`` is not a regular file that can be rewritten in
+    place (a pipe can be read, but a rewrite would need a file): refused
+    before a FIFO's writer is waited on."""
+    why = not_regular(path)
+    if why is None:
+        return None
+    return diag("E112", f"{why}; fmt rewrites only a regular file in place (--check and --diff read a pipe)")
+
+
 def _refusal(shown: str, mode: int, pipes: bool) -> str:
     return f"cannot read {shown}: it is {_kind_of(mode)}, not a regular file{' or a pipe' if pipes else ''}"
 
