@@ -427,11 +427,27 @@ def serve() -> None:
     """Answer the client on standard input and output until it says exit.
     The protocol gets its own handle on standard output (the server closes
     it at exit) and sys.stdout goes to standard error meanwhile, so that
-    nothing printed by accident corrupts a message."""
+    nothing printed by accident corrupts a message.  Messages are read by
+    matc.lsp.framing (pygls's reader goes silent at the first bad frame).
+    The process ends with os._exit: a lint still running on the worker, or
+    the reader blocked on standard input, must not keep it alive."""
     import sys
+    from pygls.io_ import StdoutWriter
+    from matc.lsp.framing import FrameReader
+    from matc.lsp.transport import pump
     out = os.fdopen(os.dup(sys.__stdout__.fileno()), "wb", buffering=0)
     saved, sys.stdout = sys.stdout, sys.stderr
+    code = 1
     try:
-        server.start_io(sys.stdin.buffer, out)
+        server.protocol.set_writer(StdoutWriter(out))
+        code = asyncio.run(pump(server, FrameReader(sys.stdin.buffer)))
+    except BrokenPipeError:
+        log.error("the client closed its end of the connection")
     finally:
         sys.stdout = saved
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+    os._exit(code)

@@ -1,0 +1,154 @@
+"""matc lsp over raw bytes: malformed frames never silence the server, and
+every request gets a response or an error (issue 25)."""
+from __future__ import annotations
+
+import io
+import json
+import os
+import queue
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("pygls")
+from matc.lsp.framing import FrameReader  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+WAIT_S = 60
+
+
+def frame(obj, *, header="Content-Length: {n}\r\n\r\n", delta=0) -> bytes:
+    body = json.dumps(obj).encode()
+    return header.format(n=len(body) + delta).encode() + body
+
+
+def request(msg_id, method, params=None):
+    msg = {"jsonrpc": "2.0", "id": msg_id, "method": method}
+    if params is not None:
+        msg["params"] = params
+    return msg
+
+
+class Server:
+    """`python -m matc lsp` and a thread that reads its messages."""
+
+    def __init__(self, tmp_path):
+        self.proc = subprocess.Popen([sys.executable, "-m", "matc", "lsp"], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, stderr=open(tmp_path / "stderr", "wb"),
+                                     env={**os.environ, "PYTHONPATH": str(ROOT)}, cwd=tmp_path)
+        self.stderr = tmp_path / "stderr"
+        self.got: queue.Queue = queue.Queue()
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self):
+        reader = FrameReader(self.proc.stdout)
+        while (f := reader.read()) is not None:
+            self.got.put(f.value)
+        self.got.put(None)
+
+    def send(self, data: bytes):
+        self.proc.stdin.write(data)
+        self.proc.stdin.flush()
+
+    def response(self, msg_id):
+        """The response to msg_id (notifications and other responses skipped)."""
+        while True:
+            msg = self.got.get(timeout=WAIT_S)
+            assert msg is not None, "the server ended"
+            if "method" not in msg and msg.get("id") == msg_id:
+                return msg
+
+    def start(self):
+        self.send(frame(request(1, "initialize", {"capabilities": {}, "processId": None})))
+        assert "result" in self.response(1)
+        self.send(frame({"jsonrpc": "2.0", "method": "initialized", "params": {}}))
+
+    def finish(self) -> int:
+        self.send(frame(request(999, "shutdown")))
+        assert self.response(999).get("result", "missing") is None
+        self.send(frame({"jsonrpc": "2.0", "method": "exit"}))
+        return self.proc.wait(timeout=WAIT_S)
+
+
+@pytest.fixture
+def server(tmp_path):
+    s = Server(tmp_path)
+    s.start()
+    yield s
+    if s.proc.poll() is None:
+        s.proc.kill()
+        s.proc.wait()
+
+
+HOVER = {"textDocument": {"uri": "untitled:x.mat"}, "position": {"line": 0, "character": 0}}
+HOVER7 = request(7, "textDocument/hover", HOVER)
+
+
+@pytest.mark.parametrize("name, data", [
+    ("length not a number", frame(HOVER7, header="Content-Length: abc\r\n\r\n")),
+    ("length 20 short", frame(HOVER7, delta=-20)),
+    ("length 10 long", frame(HOVER7, delta=10)),
+    ("no Content-Length", frame(HOVER7, header="Content-Type: application/json\r\n\r\n")),
+    ("lower case", frame(HOVER7, header="content-length: {n}\r\n\r\n")),
+    ("no space", frame(HOVER7, header="Content-Length:{n}\r\n\r\n")),
+    ("LF only", frame(HOVER7, header="Content-Length: {n}\n\n")),
+    ("garbage first", b"\x00\xffgarbage\r\nmore garbage{{{\r\n" + frame(HOVER7)),
+])
+def test_a_malformed_frame_is_read_or_skipped_and_the_server_goes_on(server, name, data):
+    # the message is answered where it can be read (all but garbage), and the next one is
+    server.send(data + frame(request(8, "textDocument/hover", HOVER)))
+    if name != "garbage first":
+        assert server.response(7).get("result", "missing") is None
+    assert server.response(8).get("result", "missing") is None
+    assert server.finish() == 0
+    log = server.stderr.read_text()
+    assert log.count("malformed input") == (0 if name in ("lower case", "no space", "LF only") else 1)
+
+
+def test_invalid_json_gets_a_parse_error_with_its_id(server):
+    server.send(b'Content-Length: 30\r\n\r\n{"jsonrpc": "2.0", "id": 5, !}')
+    err = server.response(5)["error"]
+    assert err["code"] == -32700
+    server.send(b"Content-Length: 5\r\n\r\n{]}]}")        # no id to be seen: id null
+    assert server.response(None)["error"]["code"] == -32700
+    assert server.finish() == 0
+
+
+def test_params_of_the_wrong_type_get_an_invalid_params_error(server):
+    server.send(frame(request(3, "textDocument/hover", "a string")))
+    assert server.response(3)["error"]["code"] == -32602
+    server.send(frame(request(4, "no/such/method", {})))
+    assert server.response(4)["error"]["code"] == -32601
+    server.send(frame([1, 2]) + frame({"id": 6, "method": "shutdown"}))   # a batch; no "jsonrpc"
+    assert server.response(None)["error"]["code"] == -32600
+    assert server.response(6)["error"]["code"] == -32600
+    server.send(frame(request(9, "shutdown")))
+    assert "result" in server.response(9)
+    server.send(frame(request(10, "textDocument/hover", HOVER)))            # after shutdown: an error
+    assert server.response(10)["error"]["code"] == -32600
+    server.send(frame({"jsonrpc": "2.0", "method": "exit"}))
+    assert server.proc.wait(timeout=WAIT_S) == 0
+
+
+def test_a_stream_that_cannot_be_resynchronised_ends_the_server_with_a_reason(server):
+    server.send(b"Content-Length: 50\r\n\r\n" + b"no json here at all " * 4)
+    server.proc.stdin.close()
+    assert server.proc.wait(timeout=WAIT_S) == 1
+    assert "stopping:" in server.stderr.read_text()
+
+
+def test_the_reader_takes_what_can_be_read():
+    msgs = [request(i, "m", {"text": "é😀" * i}) for i in range(3)]
+    data = (frame(msgs[0], delta=3) + b"\n\ngarbage\n" + frame(msgs[1], header="CONTENT-LENGTH :{n}\n\n")
+            + frame(msgs[2], delta=-7))
+    reader = FrameReader(io.BufferedReader(io.BytesIO(data), 7))      # reads of a few bytes at a time
+    got = []
+    while (f := reader.read()) is not None:
+        got.append(f.value)
+    assert got == msgs and reader.end_reason is None
+    reader = FrameReader(io.BytesIO(b"Content-Length: 99999999999\r\n\r\n{\"id\": 4" + b" " * 100))
+    f = reader.read()
+    assert f.invalid is not None and f.invalid.id == 4 and "more than" in f.invalid.reason
