@@ -152,3 +152,77 @@ def test_the_reader_takes_what_can_be_read():
     reader = FrameReader(io.BytesIO(b"Content-Length: 99999999999\r\n\r\n{\"id\": 4" + b" " * 100))
     f = reader.read()
     assert f.invalid is not None and f.invalid.id == 4 and "more than" in f.invalid.reason
+
+
+def opened(uri: str, text: str, version: int = 1) -> bytes:
+    return frame({"jsonrpc": "2.0", "method": "textDocument/didOpen", "params": {"textDocument": {
+        "uri": uri, "languageId": "matc", "version": version, "text": text}}})
+
+
+def undefined_names(n: int) -> str:
+    return "".join(f"material m{i} {{ output color(front: nope{i}) }}\n" for i in range(n))
+
+
+def diagnostics_of(server, uri: str, version=None) -> list:
+    while True:
+        msg = server.got.get(timeout=WAIT_S)
+        assert msg is not None, "the server ended"
+        p = msg.get("params") or {}
+        if msg.get("method") == "textDocument/publishDiagnostics" and p["uri"] == uri and \
+                (version is None or p.get("version") == version):
+            return p["diagnostics"]
+
+
+def _busy_lint_processes(pid: int) -> int:
+    """The server's lint processes with a thread running (not all waiting for work)."""
+    count = 0
+    for proc in Path("/proc").glob("[0-9]*"):
+        try:
+            ppid = int((proc / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            if ppid != pid or b"lint_worker" not in (proc / "cmdline").read_bytes():
+                continue
+            states = [t.read_text().rsplit(")", 1)[1].split()[0] for t in proc.glob("task/*/stat")]
+        except (OSError, ValueError, IndexError):
+            continue
+        count += any(s in "RD" for s in states)
+    return count
+
+
+def test_published_diagnostics_are_bounded_with_a_count_of_the_rest(server, tmp_path):
+    from matc.lsp.server import MAX_PUBLISHED
+    doc = (tmp_path / "many.mat").as_uri()
+    server.send(opened(doc, undefined_names(MAX_PUBLISHED + 25)))
+    got = diagnostics_of(server, doc, 1)
+    assert len(got) == MAX_PUBLISHED + 1 and all(d["code"] == "E104" for d in got[:-1])
+    assert got[-1]["message"].startswith("and 25 more findings") and got[-1]["range"]["start"]["line"] == MAX_PUBLISHED
+    assert server.finish() == 0
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="counts processes in /proc")
+def test_a_long_lint_holds_up_no_other_document_and_closing_cancels_it(server, tmp_path):
+    import time
+    big, small = (tmp_path / "big.mat").as_uri(), (tmp_path / "small.mat").as_uri()
+    server.send(opened(big, undefined_names(60_000)))        # a minute of lint, and more on a loaded machine
+    start = time.monotonic()
+    server.send(opened(small, "material s { output color(front: nowhere) }\n"))
+    assert [d["code"] for d in diagnostics_of(server, small, 1)] == ["E104"]
+    server.send(frame(request(20, "textDocument/hover", {"textDocument": {"uri": small},
+                                                         "position": {"line": 0, "character": 35}})))
+    assert "result" in server.response(20)
+    assert time.monotonic() - start < 20          # neither waited for the big document's lint
+    assert _busy_lint_processes(server.proc.pid) == 1
+    # a newer version of the big document: its stale lint is killed, the new text linted at once
+    server.send(frame({"jsonrpc": "2.0", "method": "textDocument/didChange", "params": {
+        "textDocument": {"uri": big, "version": 2},
+        "contentChanges": [{"text": "material b { output color(front: rgb(1, 0, 0)) }\n"}]}}))
+    assert diagnostics_of(server, big, 2) == []
+    server.send(opened((tmp_path / "big2.mat").as_uri(), undefined_names(60_000)))
+    server.send(frame({"jsonrpc": "2.0", "method": "textDocument/didClose", "params": {
+        "textDocument": {"uri": (tmp_path / "big2.mat").as_uri()}}}))
+    assert diagnostics_of(server, (tmp_path / "big2.mat").as_uri()) == []
+    deadline = time.monotonic() + 10
+    while _busy_lint_processes(server.proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert _busy_lint_processes(server.proc.pid) == 0
+    server.send(opened((tmp_path / "big3.mat").as_uri(), undefined_names(60_000)))
+    assert server.finish() == 0 and time.monotonic() - start < 50     # shutdown answered mid-lint

@@ -1,23 +1,23 @@
 """``matc lint``, ``matc fmt`` and the front end as a Language Server over
 stdio (pygls and lsprotocol).
 
-Every use of the compiler runs on one worker thread: the parser keeps
-per-parse state at module level, so two parses must never overlap, and the
-event loop stays free to read the next message (a cancel, an edit) while a
-3 MB file is linted.  Diagnostics are published DEBOUNCE_S after the last
-edit, for the version they were computed from; a newer edit meanwhile
-discards them.  A request that fails answers nothing (and logs why), and the
-server goes on.
+Lints run in processes of their own (matc.lsp.linting): a newer version or
+closing the document kills the stale one, two documents lint at once, and
+the server answers meanwhile.  The requests' compiler work (hover, format,
+...) runs on one worker thread: the parser keeps per-parse state at module
+level, so two parses in this process must never overlap, and the event loop
+stays free to read the next message.  Diagnostics are published DEBOUNCE_S
+after the last edit, for the version they were computed from (at most
+MAX_PUBLISHED of them); a newer edit meanwhile discards them.  A request that
+fails answers nothing (and logs why), and the server goes on.
 """
 from __future__ import annotations
 
 import asyncio
 import bisect
-import dataclasses
 import functools
 import logging
 import os
-import re
 import traceback
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -31,9 +31,12 @@ from matc.diagnostics import MatcError, Severity
 from matc.project.fixes import fixes_for, line_starts
 from matc.lsp import features as F
 from matc.lsp.index import build_index
+from matc.lsp.linting import Linters
 
 #: Seconds between the last edit and the lint it starts.
 DEBOUNCE_S = 0.15
+#: The most diagnostics published for one document (then one "and N more").
+MAX_PUBLISHED = 1000
 _SEVERITY = {Severity.ERROR: T.DiagnosticSeverity.Error, Severity.WARNING: T.DiagnosticSeverity.Warning,
              Severity.NOTE: T.DiagnosticSeverity.Information}
 log = logging.getLogger("matc.lsp")
@@ -80,6 +83,7 @@ class MatcServer(LanguageServer):
     def __init__(self):
         super().__init__("matc", __version__, text_document_sync_kind=T.TextDocumentSyncKind.Incremental)
         self.worker = ThreadPoolExecutor(1, thread_name_prefix="matc-lsp")
+        self.linters = Linters()
         self.pending: dict[str, asyncio.Task] = {}
         self.states: dict[str, State] = {}
 
@@ -108,7 +112,7 @@ class MatcServer(LanguageServer):
             await asyncio.sleep(delay)
             doc = self.workspace.get_text_document(uri)
             version, text = doc.version, doc.source
-            diags = await self.on_worker(_lint, text, doc_path(uri))
+            diags = await self.linters.lint(text, doc_path(uri))
             doc = self.workspace.get_text_document(uri)
             if doc.version != version or uri not in self.open_uris():
                 return
@@ -116,7 +120,7 @@ class MatcServer(LanguageServer):
             st = await self.on_worker(self.state, uri)
             st.diagnostics = diags
             self.text_document_publish_diagnostics(T.PublishDiagnosticsParams(
-                uri, [to_lsp(d, st) for d in diags], version=version))
+                uri, published(diags, st), version=version))
         except asyncio.CancelledError:
             pass
         except Exception:       # a lint that fails must not end the server
@@ -126,43 +130,17 @@ class MatcServer(LanguageServer):
         return self.workspace.text_documents.keys()
 
 
-_IMPORT = re.compile(r'^[ \t]*import[ \t]+("[^"\n]*")', re.M)
-
-
-def _lint(text: str, path: str) -> list:
-    """matc lint's diagnostics of the text; one in an imported file is shown
-    on the import that reads it (its message says where, a note points there)."""
-    from matc import api
-    from matc.system.inputs import Source
-    res = api.lint(Source(text, path))
-    here = [d for d in res.diagnostics if d.span is None or d.span.file == path]
-    elsewhere = [d for d in res.diagnostics if d not in here]
-    return here + _on_imports(elsewhere, text, path) if elsewhere else here
-
-
-def _on_imports(diags, text: str, path: str) -> list:
-    from matc.display import display_path
-    from matc.diagnostics import Note
-    from matc.project.fixes import line_starts
-    from matc.frontend.loader import resolve_import
-    from matc.ir.fragments import Span
-    starts = line_starts(text)
-    imports = []
-    for m in _IMPORT.finditer(text):
-        line = bisect.bisect_right(starts, m.start(1)) - 1
-        col = m.start(1) - starts[line] + 1
-        target, _ = resolve_import(m.group(1)[1:-1], path)
-        imports.append((os.path.realpath(target) if target else None,
-                        Span(path, line + 1, col, line + 1, col + len(m.group(1)))))
-    if not imports:
-        return []
-    out = []
-    for d in diags:
-        real = os.path.realpath(d.span.file)
-        span = next((sp for t, sp in imports if t == real), imports[0][1])
-        out.append(dataclasses.replace(d, message=f"in {display_path(d.span.file)}:{d.span.line}:{d.span.col}: "
-                                                  f"{d.message}", span=span, notes=(Note("here", d.span),)))
-    return out
+def published(diags: list, st: State) -> list:
+    """The diagnostics sent for a document: the first MAX_PUBLISHED in matc
+    lint's order and, past them, one that says how many more there are."""
+    shown = [to_lsp(d, st) for d in diags[:MAX_PUBLISHED]]
+    if len(diags) > MAX_PUBLISHED:
+        rest = len(diags) - MAX_PUBLISHED
+        first = diags[MAX_PUBLISHED]
+        rng = st.lines.range(first.span) if first.span else T.Range(T.Position(0, 0), T.Position(0, 0))
+        shown.append(T.Diagnostic(rng, f"and {rest} more finding{'s' * (rest != 1)} (matc lint shows them all)",
+                                  severity=T.DiagnosticSeverity.Information, source="matc"))
+    return shown
 
 
 def to_lsp(d, st: State) -> T.Diagnostic:
@@ -200,6 +178,11 @@ def guarded(what: str):
                 return None
         return run
     return wrap
+
+
+@server.feature(T.INITIALIZED)
+async def initialized(ls: MatcServer, params: T.InitializedParams):
+    await ls.linters.warm()
 
 
 @server.feature(T.TEXT_DOCUMENT_DID_OPEN)

@@ -1,0 +1,94 @@
+"""The process that lints for the language server: ``python -m
+matc.lsp.lint_worker`` reads one JSON line per document text on standard
+input ({"text", "path"}) and answers one JSON line of its diagnostics.
+
+Linting in a process of its own is what lets the server cancel stale work
+(it kills the process: a parse cannot be stopped half way in a thread), lint
+two documents at once, and answer a hover or a shutdown meanwhile (the
+parser's state is per process, and a lint holds no lock the server needs).
+"""
+from __future__ import annotations
+
+import bisect
+import dataclasses
+import json
+import os
+import re
+import sys
+
+from matc.diagnostics import Diagnostic, Replacement
+from matc.project.cache import _decode, _encode, _span, _unspan
+
+_IMPORT = re.compile(r'^[ \t]*import[ \t]+("[^"\n]*")', re.M)
+
+
+def encode(d: Diagnostic) -> dict:
+    """A diagnostic as JSON data: the lint cache's form, and its fix."""
+    out = _encode(d)
+    if d.replacement is not None:
+        out["r"] = [_span(d.replacement.span), d.replacement.text]
+    return out
+
+
+def decode(v: dict) -> Diagnostic:
+    d = _decode(v)
+    if v.get("r"):
+        d = dataclasses.replace(d, replacement=Replacement(_unspan(v["r"][0]), v["r"][1]))
+    return d
+
+
+def lint(text: str, path: str) -> list:
+    """matc lint's diagnostics of the text; one in an imported file is shown
+    on the import that reads it (its message says where, a note points there)."""
+    from matc import api
+    from matc.system.inputs import Source
+    res = api.lint(Source(text, path))
+    here, elsewhere = [], []
+    for d in res.diagnostics:       # one pass: a 100,000-finding file is linted in linear time
+        (here if d.span is None or d.span.file == path else elsewhere).append(d)
+    return here + _on_imports(elsewhere, text, path) if elsewhere else here
+
+
+def _on_imports(diags, text: str, path: str) -> list:
+    from matc.display import display_path
+    from matc.diagnostics import Note
+    from matc.project.fixes import line_starts
+    from matc.frontend.loader import resolve_import
+    from matc.ir.fragments import Span
+    starts = line_starts(text)
+    imports = {}
+    first = None
+    for m in _IMPORT.finditer(text):
+        line = bisect.bisect_right(starts, m.start(1)) - 1
+        col = m.start(1) - starts[line] + 1
+        target, _ = resolve_import(m.group(1)[1:-1], path)
+        span = Span(path, line + 1, col, line + 1, col + len(m.group(1)))
+        first = first or span
+        imports.setdefault(os.path.realpath(target) if target else None, span)
+    if first is None:
+        return []
+    out = []
+    for d in diags:
+        span = imports.get(os.path.realpath(d.span.file), first)
+        out.append(dataclasses.replace(d, message=f"in {display_path(d.span.file)}:{d.span.line}:{d.span.col}: "
+                                                  f"{d.message}", span=span, notes=(Note("here", d.span),)))
+    return out
+
+
+def main() -> None:
+    # replies on a handle of their own; anything printed by accident goes to standard error
+    out = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
+    sys.stdout = sys.stderr
+    for line in sys.stdin.buffer:
+        job = json.loads(line)
+        try:
+            reply = {"diagnostics": [encode(d) for d in lint(job["text"], job["path"])]}
+        except Exception as e:          # said to the server, which logs it; the process goes on
+            import traceback
+            reply = {"error": f"{type(e).__name__}: {e}", "trace": traceback.format_exc()}
+        out.write(json.dumps(reply).encode() + b"\n")
+        out.flush()
+
+
+if __name__ == "__main__":
+    main()
