@@ -288,6 +288,26 @@ async def test_completion(client, workdir):
     assert std and std[0].additional_text_edits[0].new_text.startswith('import "')
 
 
+async def test_completion_leaves_out_the_arguments_given(client, workdir):
+    """By position, by keyword and by an alias (falloff: is normal_falloff:), after the cursor too."""
+    path = workdir / "given.mat"
+    lines = ["material g {", "    a = light(direct_and_ambient, )", "    b = light(falloff: 0.1, )",
+             "    r = ramp(a, mode: smooth, )", "    c = light(, falloff: rgb(1, 0, 0))", "    output color(front: a)", "}"]
+    await open_doc(client, path, "\n".join(lines) + "\n")
+
+    async def offered(line, char):
+        got = await client.text_document_completion_async(T.CompletionParams(**at(line, char, uri(path))))
+        return {i.label for i in got.items if i.label.endswith(":")}
+
+    got = await offered(1, lines[1].index(", )") + 2)
+    assert "type:" not in got and "normal_falloff:" in got
+    got = await offered(2, lines[2].index(", )") + 2)
+    assert "normal_falloff:" not in got and "type:" in got
+    assert await offered(3, lines[3].index(", )") + 2) == {"channel:"}
+    got = await offered(4, lines[4].index("(,") + 1)
+    assert "normal_falloff:" not in got and "type:" in got
+
+
 async def test_symbols_and_folding(client, workdir):
     path = workdir / "main.mat"
     await open_doc(client, path, MAIN, version=4)

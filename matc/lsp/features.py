@@ -463,8 +463,9 @@ def color_presentations(text: str, rng: T.Range, color: T.Color) -> list[T.Color
 
 def _call_context(text: str, offset: int):
     """(name of the call the cursor is in, 'output' when it is an output,
-    index of the argument, keyword of that argument, inside a string) from
-    the text alone: a file being typed need not parse."""
+    index of the argument, keyword of that argument, inside a string, offset
+    of the call's parenthesis) from the text alone: a file being typed need
+    not parse."""
     line_start = text.rfind("\n", 0, offset) + 1
     in_string = _in_string(text[line_start:offset])
     depth, commas, i = 0, 0, offset - 1
@@ -477,21 +478,65 @@ def _call_context(text: str, offset: int):
         elif ch in "([{":
             if depth == 0:
                 if ch != "(":
-                    return None, False, 0, None, in_string
+                    return None, False, 0, None, in_string, -1
                 m = re.search(r"([A-Za-z_][A-Za-z0-9_]*)\s*\Z", text[max(lo, i - 100):i])
                 if m is None:
-                    return None, False, 0, None, in_string
+                    return None, False, 0, None, in_string, -1
                 before = text[max(lo, i - 100 - 10):i - len(m.group(0))]
                 is_output = bool(re.search(r"\boutput\s*\Z", before))
                 kw = re.match(r"\s*([A-Za-z_][A-Za-z0-9_]*)\s*:", text[arg_start:offset])
-                return m.group(1), is_output, commas, kw.group(1) if kw else None, in_string
+                return m.group(1), is_output, commas, kw.group(1) if kw else None, in_string, i
             depth -= 1
         elif ch == "," and depth == 0:
             if commas == 0:
                 arg_start = i + 1
             commas += 1
         i -= 1
-    return None, False, 0, None, in_string
+    return None, False, 0, None, in_string, -1
+
+
+_KEYWORD_ARG = re.compile(r"\s*([A-Za-z_][A-Za-z0-9_]*)\s*:")
+
+
+def _arguments(text: str, paren: int, offset: int) -> list[tuple[str, bool]]:
+    """The call's arguments (text, whether the cursor is in it), up to its
+    closing parenthesis or the end of the line it is typed on."""
+    args, depth, start, i, end = [], 0, paren + 1, paren + 1, min(len(text), paren + 20000)
+    while i < end:
+        ch = text[i]
+        if ch == '"':
+            close = text.find('"', i + 1, end)
+            i = end if close < 0 else close + 1
+            continue
+        if ch in "([{":
+            depth += 1
+        elif ch in ")]}" or (ch == "," and depth == 0):
+            if depth == 0:
+                args.append((text[start:i], start <= offset <= i))
+                if ch != ",":
+                    return args
+                start = i + 1
+            else:
+                depth -= 1
+        elif ch == "\n" and i >= offset and not text[start:i].strip():
+            break               # the call is not closed yet: what follows is not in it
+        i += 1
+    args.append((text[start:i], start <= offset <= i))
+    return args
+
+
+def _given(params, text: str, paren: int, offset: int) -> set:
+    """The names of the parameters the call already has, by keyword (or an
+    alias) or by position, the argument at the cursor left out."""
+    given, position = set(), 0
+    for arg, here in _arguments(text, paren, offset):
+        kw = _KEYWORD_ARG.match(arg)
+        if kw:
+            given |= {p.name for p in params if kw.group(1) in (p.name, *p.aliases)}
+        elif not here and arg.strip() and position < len(params):
+            given.add(params[position].name)
+        position += not kw
+    return given
 
 
 def _in_string(before: str) -> bool:
@@ -541,7 +586,7 @@ def _typed_bindings(text: str, scope: A.MaterialDecl) -> list[str]:
 
 
 def completion(index: Index, text: str, offset: int, line: int, col: int) -> list[T.CompletionItem]:
-    func, is_output, arg_i, keyword, in_string = _call_context(text, offset)
+    func, is_output, arg_i, keyword, in_string, paren = _call_context(text, offset)
     if in_string:
         return _string_items(text, offset, func, arg_i, keyword)
     items: list[T.CompletionItem] = []
@@ -549,7 +594,7 @@ def completion(index: Index, text: str, offset: int, line: int, col: int) -> lis
     if params is None and func in index.functions:
         params = tuple(Param(n, "frag") for n, _ in index.functions[func].decl.params)
     if params is not None and keyword is None:
-        given = set(re.findall(r"([A-Za-z_][A-Za-z0-9_]*)\s*:", _args_text(text, offset)))
+        given = _given(params, text, paren, offset)
         for p in params:
             if p.name not in given:
                 items.append(_item(f"{p.name}:", T.CompletionItemKind.Property, kind_words(p),
@@ -566,11 +611,6 @@ def completion(index: Index, text: str, offset: int, line: int, col: int) -> lis
         return [_item(w, T.CompletionItemKind.Event, "output label", sort="0") for w in OUTPUT_LABELS]
     items += _name_items(index, text, line, col)
     return items
-
-
-def _args_text(text: str, offset: int) -> str:
-    start = text.rfind("(", 0, offset)
-    return text[start + 1:offset] if start >= 0 else ""
 
 
 def _string_items(text, offset, func, arg_i, keyword) -> list[T.CompletionItem]:
