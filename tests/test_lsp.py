@@ -349,6 +349,10 @@ async def test_a_failing_request_does_not_end_the_server(client, workdir):
     # positions past the end, documents never opened: answered, not fatal
     await client.text_document_hover_async(T.HoverParams(**at(10 ** 6, 10 ** 6, missing)))
     await client.text_document_completion_async(T.CompletionParams(**at(10 ** 6, 3, missing)))
+    assert await client.text_document_hover_async(T.HoverParams(**at(0, 0, missing))) is None
+    assert await client.text_document_formatting_async(T.DocumentFormattingParams(
+        T.TextDocumentIdentifier(missing), T.FormattingOptions(4, True))) is None
+    assert not [m.message for m in client.log_messages if "Traceback" in m.message or "failed" in m.message]
     path = workdir / "alive.mat"
     got = await open_doc(client, path, "material a { output color(front: nowhere) }\n")
     assert [d.code for d in got] == ["E104"]

@@ -226,3 +226,17 @@ def test_a_long_lint_holds_up_no_other_document_and_closing_cancels_it(server, t
     assert _busy_lint_processes(server.proc.pid) == 0
     server.send(opened((tmp_path / "big3.mat").as_uri(), undefined_names(60_000)))
     assert server.finish() == 0 and time.monotonic() - start < 50     # shutdown answered mid-lint
+
+
+def test_a_document_over_the_size_limit_gets_e112_and_no_edits(server, tmp_path):
+    from matc.limits import MAX_TEXT_BYTES
+    doc = (tmp_path / "huge.mat").as_uri()
+    line = "# " + "x" * 1000 + "\n"
+    server.send(opened(doc, "material h { output color(front: view()) }\n" + line * (MAX_TEXT_BYTES // len(line) + 1)))
+    assert [d["code"] for d in diagnostics_of(server, doc, 1)] == ["E112"]
+    for n, method in enumerate(("textDocument/formatting", "textDocument/foldingRange", "textDocument/hover")):
+        params = {"textDocument": {"uri": doc}, "options": {"tabSize": 4, "insertSpaces": True},
+                  "position": {"line": 0, "character": 0}}
+        server.send(frame(request(30 + n, method, params)))
+        assert server.response(30 + n).get("result", "missing") is None
+    assert server.finish() == 0

@@ -18,9 +18,11 @@ import bisect
 import functools
 import logging
 import os
+import sys
 import traceback
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Optional
 
 from lsprotocol import types as T
 from pygls.lsp.server import LanguageServer
@@ -49,6 +51,16 @@ def doc_path(uri: str) -> str:
     return path or uri
 
 
+def _over_the_limit(text: str, path: str) -> bool:
+    """Whether matc refuses the text (E112, over matc.limits.MAX_TEXT_BYTES):
+    the check matc lint makes, so that no request answers what lint refuses."""
+    from matc.limits import MAX_TEXT_BYTES
+    from matc.system.inputs import Source, read_text
+    if len(text) * 4 <= MAX_TEXT_BYTES:     # UTF-8 takes at most 4 bytes a character
+        return False
+    return read_text(Source(text, path))[0] is None
+
+
 class State:
     """What the server knows of one open document, for one version."""
 
@@ -56,6 +68,7 @@ class State:
         self.version, self.text, self.path = version, text, path
         self.lines = F.Lines(text)
         self.diagnostics: list = []         # matc's, as last published
+        self.refused = _over_the_limit(text, path)
         self._index = None
         self._loaded = None
 
@@ -87,15 +100,27 @@ class MatcServer(LanguageServer):
         self.pending: dict[str, asyncio.Task] = {}
         self.states: dict[str, State] = {}
 
-    def state(self, uri: str) -> State:
-        """The state of the document's current text (made on the worker thread)."""
-        doc = self.workspace.get_text_document(uri)
+    def state(self, uri: str) -> Optional[State]:
+        """The state of the document's current text (made on the worker
+        thread); a document never opened is read from its file as matc reads
+        any input (None when it cannot be)."""
+        if uri in self.open_uris():
+            doc = self.workspace.get_text_document(uri)
+            version, text = doc.version, doc.source
+        elif uri.startswith("file:"):
+            from matc.system.inputs import read_text
+            version, (text, _) = None, read_text(doc_path(uri))
+            if text is None:
+                return None
+        else:
+            return None
         got = self.states.get(uri)
-        if got is None or got.version != doc.version or got.text != doc.source:
-            got = State(doc.version, doc.source, doc_path(uri))
+        if got is None or got.version != version or got.text != text:
+            got = State(version, text, doc_path(uri))
             if uri in self.states:
                 got.diagnostics = self.states[uri].diagnostics
-            self.states[uri] = got
+            if version is not None:     # a file never opened is read again each time (it may change)
+                self.states[uri] = got
         return got
 
     async def on_worker(self, fn, *args):
@@ -152,10 +177,12 @@ def to_lsp(d, st: State) -> T.Diagnostic:
 
 
 def log_failure(ls: LanguageServer, what: str):
-    text = traceback.format_exc()
-    log.error("%s failed: %s", what, text)
+    """The traceback on standard error; the editor gets one line."""
+    log.error("%s failed: %s", what, traceback.format_exc())
+    e = sys.exc_info()[1]
     try:
-        ls.window_log_message(T.LogMessageParams(T.MessageType.Error, f"matc lsp: {what} failed:\n{text}"))
+        ls.window_log_message(T.LogMessageParams(T.MessageType.Error, f"matc lsp: {what} failed: "
+                                                                      f"{type(e).__name__}: {e}"))
     except Exception:
         pass
 
@@ -211,8 +238,10 @@ async def did_close(ls: MatcServer, params: T.DidCloseTextDocumentParams):
 
 
 def _source_state(ls: MatcServer, uri: str):
+    """The state requests work on: None (they answer null) for a document
+    that cannot be read, is over matc's size limit, or is no matc source."""
     st = ls.state(uri)
-    return st if st.is_source() else None
+    return st if st is not None and not st.refused and st.is_source() else None
 
 
 def _at(st: State, pos: T.Position):
@@ -414,7 +443,6 @@ def serve() -> None:
     matc.lsp.framing (pygls's reader goes silent at the first bad frame).
     The process ends with os._exit: a lint still running on the worker, or
     the reader blocked on standard input, must not keep it alive."""
-    import sys
     from pygls.io_ import StdoutWriter
     from matc.lsp.framing import FrameReader
     from matc.lsp.transport import pump
