@@ -64,6 +64,14 @@ def test_warnings_come_with_errors_and_none_about_what_failed():
     assert codes(src) == [("W402", 2, 9), ("E111", 3, 15)]
 
 
+def test_what_a_failed_argument_of_a_call_uses_is_not_dead():
+    # saturate(a * nope): the failed argument named a, which is no dead light (W400)
+    src = "material m {\n    a = light(direct)\n    output color(front: saturate(a * nope))\n}\n"
+    assert codes(src) == [("E104", 3, 38)]
+    src = src.replace("saturate(a * nope)", "clamp(a * nope, low: 0, high: 1)")
+    assert codes(src) == [("E104", 3, 35)]
+
+
 def test_an_alias_cycle_stands_in_for_a_value():
     src = "material m {\n    a = b\n    b = a\n    output color(front: a + 1)\n}\n"
     assert [c for c, _, _ in codes(src)] == ["E300"]

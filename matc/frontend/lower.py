@@ -480,15 +480,18 @@ class MaterialLowering:
         args, bound = self.bind_args(e.func + "()", b.params, e.args, e.span, recover)
         ok &= bound
         v = {}
+        failed_from = {}                    # a failed argument: the first fragment id it made
         for p in b.params:
             if p.name not in args:          # missing, and reported
                 continue
+            first = bld.next_id
             try:
                 v[p.name] = yield from self.arg_value(p, args[p.name], env, bld, e)
             except _Fail:
                 if not recover:
                     raise
                 ok = False
+                failed_from[p.name] = first
         points = ()
         if e.func == "ramp":
             points, good = yield from self.ramp_points(e, env)
@@ -510,7 +513,8 @@ class MaterialLowering:
         # of 1.5 are two findings) and what uses it needs no stand-in.
         for p in b.params:
             if p.name not in v:
-                v[p.name] = self.stand_in(e.span) if p.kind == "frag" else _neutral(p)
+                # the stand-in covers what the failed argument made and named (not dead: W400)
+                v[p.name] = self.stand_in(e.span, failed_from.get(p.name)) if p.kind == "frag" else _neutral(p)
         i = self.build(e.func, v, points or (ir.RampPoint(0.0, 0.0, 0.0, 0.0),), e.span, bld)
         self.stand_ins.add(i)
         return i
