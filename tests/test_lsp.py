@@ -152,6 +152,18 @@ async def test_hover(client, workdir):
     assert "noise value 0" in hov.contents.value            # an enum word
 
 
+async def test_hover_at_an_error_shows_it_and_what_was_meant(client, workdir):
+    path = workdir / "wrong.mat"
+    lines = ["material w {", "    l = light(direct_and_ambient, fallof: 0.1)", "    output color(front: l * nope)", "}"]
+    got = await open_doc(client, path, "\n".join(lines) + "\n")
+    assert {d.code for d in got} >= {"E104"}
+    hov = await client.text_document_hover_async(T.HoverParams(**at(1, lines[1].index("fallof") + 2, uri(path))))
+    assert hov is not None and "fallof" in hov.contents.value and "meant:" in hov.contents.value
+    assert "normal_falloff" in hov.contents.value.split("meant:")[1]
+    hov = await client.text_document_hover_async(T.HoverParams(**at(2, lines[2].index("nope") + 1, uri(path))))
+    assert hov is not None and "**E104**" in hov.contents.value and "'nope' is not defined" in hov.contents.value
+
+
 async def test_only_the_newest_version_is_published(client, workdir):
     path = workdir / "fast.mat"
     doc = uri(path)

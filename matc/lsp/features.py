@@ -21,7 +21,7 @@ from matc.frontend.builtins import (BUILTINS, CANONICAL_WORDS, CONSTANT_NAMES, E
                                     Builtin, Param)
 from matc.frontend.loader import stdlib_dirs
 from matc.ir.fragments import OUTPUT_LABELS, Geometry, Span, Texture
-from matc.lsp.index import BINDING, FUNCTION, IMPORTED, MATERIAL, PARAMETER, Index, Symbol, build_index
+from matc.lsp.index import BINDING, FUNCTION, IMPORTED, MATERIAL, PARAMETER, Index, Symbol, build_index, contains
 from matc.passes.lint import BITMAP_LAYERS, GEOMETRY_LAYERS
 
 KEYWORDS = ("material", "fn", "import", "output")
@@ -195,14 +195,33 @@ def binding_facts(loaded, material: str, name: str) -> list[str]:
     return out
 
 
-def hover(index: Index, lines: Lines, line: int, col: int, loaded=None) -> Optional[T.Hover]:
+def hover(index: Index, lines: Lines, line: int, col: int, loaded=None, diagnostics=()) -> Optional[T.Hover]:
+    """What the cursor is on and, where a finding is, the finding and what it
+    suggests was meant (an error's location has no symbol to describe)."""
     occ = index.at(line, col)
-    if occ is None:
+    text = _hover_text(index, lines, occ, loaded) if occ is not None else None
+    here = [d for d in diagnostics if d.span is not None and d.span.file == index.path
+            and contains(d.span, line, col)]
+    findings = [_finding_markdown(index, d) for d in here]
+    if text is None and not findings:
         return None
-    text = _hover_text(index, lines, occ, loaded)
-    if text is None:
-        return None
-    return T.Hover(T.MarkupContent(T.MarkupKind.Markdown, text), lines.range(occ.span))
+    span = occ.span if occ is not None else here[0].span
+    return T.Hover(T.MarkupContent(T.MarkupKind.Markdown, "\n\n---\n\n".join([*findings, *([text] if text else [])])),
+                   lines.range(span))
+
+
+def _finding_markdown(index: Index, d) -> str:
+    out = f"**{d.code}** {d.message}"
+    meant = d.replacement.text if d.replacement is not None else None
+    if meant is None:
+        return out
+    b = BUILTINS.get(meant)
+    call = next((c for c in reversed(index.calls) if contains(c.span, d.span.line, d.span.col)), None)
+    owner = BUILTINS.get(call.func) if call is not None else None
+    p = owner and next((p for p in owner.params if meant in (p.name, *p.aliases)), None)
+    what = (builtin_markdown(b) if b else _param_markdown(owner.name + "()", p) if p
+            else _word_text(meant) or f"`{meant}`")
+    return f"{out}\n\nmeant: {what}"
 
 
 def _hover_text(index, lines, occ, loaded) -> Optional[str]:

@@ -68,6 +68,7 @@ class State:
         self.version, self.text, self.path = version, text, path
         self.lines = F.Lines(text)
         self.diagnostics: list = []         # matc's, as last published
+        self.diagnostics_of = None          # the version they are of
         self.refused = _over_the_limit(text, path)
         self._index = None
         self._loaded = None
@@ -118,7 +119,8 @@ class MatcServer(LanguageServer):
         if got is None or got.version != version or got.text != text:
             got = State(version, text, doc_path(uri))
             if uri in self.states:
-                got.diagnostics = self.states[uri].diagnostics
+                old = self.states[uri]
+                got.diagnostics, got.diagnostics_of = old.diagnostics, old.diagnostics_of
             if version is not None:     # a file never opened is read again each time (it may change)
                 self.states[uri] = got
         return got
@@ -143,7 +145,7 @@ class MatcServer(LanguageServer):
                 return
             self.states.pop(uri, None)
             st = await self.on_worker(self.state, uri)
-            st.diagnostics = diags
+            st.diagnostics, st.diagnostics_of = diags, version
             self.text_document_publish_diagnostics(T.PublishDiagnosticsParams(
                 uri, published(diags, st), version=version))
         except asyncio.CancelledError:
@@ -258,7 +260,9 @@ async def hover(ls: MatcServer, params: T.HoverParams):
         line, col = _at(st, params.position)
         occ = st.index.at(line, col)
         loaded = st.loaded if occ is not None and occ.symbol is not None and occ.symbol.kind == "binding" else None
-        return F.hover(st.index, st.lines, line, col, loaded)
+        # findings of an older text are at positions of that text: left out
+        diags = st.diagnostics if st.diagnostics_of == st.version else ()
+        return F.hover(st.index, st.lines, line, col, loaded, diags)
     return await ls.on_worker(work)
 
 
