@@ -13,8 +13,9 @@ def command(stdio):
     folding and quick fixes, over the Language Server Protocol on standard
     input and output.  Needs the `lsp` extra: pip install 'matc[lsp]'.
 
-    Exit status: 0 when the client ends the session, 2 when the server
-    cannot start.
+    Exit status: 0 when the client ends the session (shutdown, then exit),
+    1 when the input ends or exit comes before a shutdown, or the input
+    cannot be read as messages any more, 2 when the server cannot start.
     """
     from matc.lsp import serve
     serve()
