@@ -1,7 +1,14 @@
 """matc lsp: how long after an edit the diagnostics arrive, on a 5,000-line
 .mat file and a 3 MB VML file (a real server over stdio; the time includes
-the server's debounce, matc.lsp.server.DEBOUNCE_S).  Prints numbers, asserts
-nothing."""
+the server's debounce, matc.lsp.server.DEBOUNCE_S); and, on the .mat file,
+medians of ROUNDS rounds of: diagnostics after didOpen, after a one-character
+edit in the last material, a hover right after that edit, and formatting.
+
+    python bench/bench_lsp.py [--mat-only] [ROOT ...]
+
+Each ROOT is a matc source tree the server is run from (default: this one);
+with several, the .mat figures of each are printed with their ratio to the
+first's, measured in the same run.  Prints numbers, asserts nothing."""
 from __future__ import annotations
 
 import asyncio
@@ -20,6 +27,7 @@ import matc
 
 ROOT = Path(__file__).resolve().parent.parent
 EDITS = 5
+ROUNDS = 3
 
 
 def big_mat(lines: int) -> str:
@@ -75,13 +83,75 @@ async def round_trips(client, path: Path, text: str, edit_line: int, edit: str) 
     return times
 
 
-async def main():
+async def request_time(make) -> float:
+    start = time.perf_counter()
+    await make()
+    return time.perf_counter() - start
+
+
+async def mat_rounds(client, directory: Path, text: str) -> dict[str, list[float]]:
+    """Open, one-character edit, hover, formatting: ROUNDS times, each on a fresh document."""
+    lines = text.split("\n")
+    last = max(i for i, s in enumerate(lines) if s.startswith("    b0 = "))
+    times: dict[str, list[float]] = {"didOpen": [], "edit": [], "hover": [], "formatting": []}
+    for r in range(ROUNDS):
+        path = directory / f"round{r}.mat"
+        uri = from_fs_path(str(path))
+        arrived: dict[int, asyncio.Event] = {1: asyncio.Event(), 2: asyncio.Event()}
+        stamps: dict[int, float] = {}
+
+        def on_diags(params, uri=uri, arrived=arrived, stamps=stamps):
+            if params.uri == uri and params.version in arrived:
+                stamps[params.version] = time.perf_counter()
+                arrived[params.version].set()
+
+        client.protocol.fm.features[T.TEXT_DOCUMENT_PUBLISH_DIAGNOSTICS] = on_diags
+        start = time.perf_counter()
+        client.text_document_did_open(T.DidOpenTextDocumentParams(T.TextDocumentItem(uri, "matc", 1, text)))
+        await asyncio.wait_for(arrived[1].wait(), 600)
+        times["didOpen"].append(stamps[1] - start)
+        start = time.perf_counter()
+        client.text_document_did_change(T.DidChangeTextDocumentParams(
+            T.VersionedTextDocumentIdentifier(version=2, uri=uri),
+            [T.TextDocumentContentChangePartial(range=T.Range(T.Position(last, 9), T.Position(last, 9)),
+                                                text=" ")]))
+        times["hover"].append(await request_time(lambda: client.text_document_hover_async(T.HoverParams(
+            T.TextDocumentIdentifier(uri), T.Position(last, 4)))))
+        await asyncio.wait_for(arrived[2].wait(), 600)
+        times["edit"].append(stamps[2] - start)
+        times["formatting"].append(await request_time(lambda: client.text_document_formatting_async(
+            T.DocumentFormattingParams(T.TextDocumentIdentifier(uri), T.FormattingOptions(4, True)))))
+        client.text_document_did_close(T.DidCloseTextDocumentParams(T.TextDocumentIdentifier(uri)))
+    return times
+
+
+async def server_for(root: Path):
     client = make_test_lsp_client()
-    await client.start_io(sys.executable, "-m", "matc", "lsp", env={**os.environ, "PYTHONPATH": str(ROOT)})
+    await client.start_io(sys.executable, "-m", "matc", "lsp", env={**os.environ, "PYTHONPATH": str(root)})
     await client.initialize_session(T.InitializeParams(capabilities=T.ClientCapabilities()))
+    await asyncio.sleep(2)          # the server started (and its lint process, where it has one)
+    return client
+
+
+async def main(roots: list[Path], mat_only: bool):
+    medians: list[dict[str, float]] = []
+    text = big_mat(5000)
     with tempfile.TemporaryDirectory() as d:
+        for root in roots:
+            client = await server_for(root)
+            times = await mat_rounds(client, Path(d), text)
+            medians.append({k: statistics.median(v) for k, v in times.items()})
+            print(f"{root}: {text.count(chr(10))} lines, medians of {ROUNDS}: " + ", ".join(
+                f"{k} {v * 1000:.0f} ms" for k, v in medians[-1].items()))
+            await client.shutdown_session()
+            await client.stop()
+        for root, m in zip(roots[1:], medians[1:]):
+            print(f"{root} / {roots[0]}: " + ", ".join(f"{k} {m[k] / medians[0][k]:.2f}" for k in m))
+        if mat_only:
+            return
+        client = await server_for(roots[-1])
         mat, vml = Path(d) / "big.mat", Path(d) / "big.vml"
-        for path, text, line, edit in ((mat, big_mat(5000), 2, "# an edit\n"),
+        for path, text, line, edit in ((mat, text, 2, "# an edit\n"),
                                        (vml, big_vml(3 << 20), 1, "<!-- an edit -->\n")):
             path.write_text(text)
             t = await round_trips(client, path, text, line, edit)
@@ -92,9 +162,11 @@ async def main():
                   f"{statistics.median(t) * 1000:.0f} ms after an edit (median of {len(t)}; "
                   f"min {min(t) * 1000:.0f}, max {max(t) * 1000:.0f}); matc.lint of the same text in this "
                   f"process {alone * 1000:.0f} ms (ratio {statistics.median(t) / alone:.2f})")
-    await client.shutdown_session()
-    await client.stop()
+        await client.shutdown_session()
+        await client.stop()
 
 
 if __name__ == "__main__":
-    asyncio.run(main())
+    args = sys.argv[1:]
+    only = "--mat-only" in args
+    asyncio.run(main([Path(a).resolve() for a in args if a != "--mat-only"] or [ROOT], only))

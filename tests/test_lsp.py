@@ -164,6 +164,33 @@ async def test_hover_at_an_error_shows_it_and_what_was_meant(client, workdir):
     assert hov is not None and "**E104**" in hov.contents.value and "'nope' is not defined" in hov.contents.value
 
 
+async def test_a_hover_on_one_material_alone_says_what_it_says_on_the_whole_file(workdir):
+    """The server answers a hover from the text with the other materials
+    blanked out (matc.lsp.features.focus): the same answer at every place."""
+    from matc.frontend.loader import load_source
+    from matc.lsp import features as F
+    from matc.lsp.index import build_index
+    path = str(workdir / "main.mat")
+    text = MAIN + "material other {\n    q = rgb(0.5, 0.5, 0.5)\n    output color(front: q)\n}\n"
+    lines = F.Lines(text)
+    full = (build_index(text, path), load_source(text, path))
+    parts, seen = {}, 0
+    for line, s in enumerate(text.split("\n"), 1):
+        for col in range(1, len(s) + 1):
+            offset = sum(len(x) + 1 for x in text.split("\n")[:line - 1]) + col - 1
+            focused = F.focus(text, offset)
+            if focused is None:
+                continue
+            assert focused.count("\n") == text.count("\n")
+            if focused not in parts:
+                parts[focused] = (build_index(focused, path), load_source(focused, path))
+            part = parts[focused]
+            want, got = (F.hover(ix, lines, line, col, ld) for ix, ld in (full, part))
+            assert (want and want.contents.value) == (got and got.contents.value), (line, col)
+            seen += want is not None
+    assert seen > 100
+
+
 async def test_only_the_newest_version_is_published(client, workdir):
     path = workdir / "fast.mat"
     doc = uri(path)

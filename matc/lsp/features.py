@@ -7,6 +7,7 @@ protocol's positions (0-based, UTF-16) at the edge, with Lines.
 """
 from __future__ import annotations
 
+import bisect
 import itertools
 import os
 import re
@@ -593,6 +594,25 @@ def stdlib_functions() -> list[tuple[str, A.FnDecl]]:
 
 _BOUND = re.compile(r"^[ \t]*([A-Za-z_][A-Za-z0-9_]*)[ \t]*=", re.M)
 _TOP = re.compile(r"^(?:material|fn|import)\b", re.M)
+
+
+def focus(text: str, offset: int) -> Optional[str]:
+    """The text with every material but the one at ``offset`` blanked out
+    (its lines left empty, so that positions stay where they are), or None
+    when ``offset`` is in no material.  A material depends only on the
+    functions and imports of its file, so what a hover says of a place in
+    it is the same in this text, which is parsed and lowered in a fraction
+    of the time the whole file takes."""
+    starts = [m.start() for m in _TOP.finditer(text)]
+    i = bisect.bisect_right(starts, offset) - 1
+    if i < 0 or not text.startswith("material", starts[i]):
+        return None
+    out = ["\n" * text.count("\n", 0, starts[0] if starts else len(text))]
+    for k, a in enumerate(starts):
+        b = starts[k + 1] if k + 1 < len(starts) else len(text)
+        keep = k == i or not text.startswith("material", a)
+        out.append(text[a:b] if keep else "\n" * text.count("\n", a, b))
+    return "".join(out)
 
 
 def _typed_bindings(text: str, scope: A.MaterialDecl) -> list[str]:

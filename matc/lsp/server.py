@@ -39,6 +39,8 @@ from matc.lsp.linting import Linters
 DEBOUNCE_S = 0.15
 #: The most diagnostics published for one document (then one "and N more").
 MAX_PUBLISHED = 1000
+#: How many one-material states hovers keep (MatcServer.focused).
+FOCUSED = 64
 _SEVERITY = {Severity.ERROR: T.DiagnosticSeverity.Error, Severity.WARNING: T.DiagnosticSeverity.Warning,
              Severity.NOTE: T.DiagnosticSeverity.Information}
 log = logging.getLogger("matc.lsp")
@@ -100,6 +102,7 @@ class MatcServer(LanguageServer):
         self.linters = Linters()
         self.pending: dict[str, asyncio.Task] = {}
         self.states: dict[str, State] = {}
+        self.focus_cache: dict[str, State] = {}     # by text, oldest first
 
     def state(self, uri: str) -> Optional[State]:
         """The state of the document's current text (made on the worker
@@ -123,6 +126,21 @@ class MatcServer(LanguageServer):
                 got.diagnostics, got.diagnostics_of = old.diagnostics, old.diagnostics_of
             if version is not None:     # a file never opened is read again each time (it may change)
                 self.states[uri] = got
+        return got
+
+    def focused(self, st: State, line: int) -> State:
+        """A state of the text with only the material at ``line`` left
+        (matc.lsp.features.focus), for a hover: the last FOCUSED are kept, by
+        text, so a hover in a material an edit did not touch parses nothing."""
+        starts = line_starts(st.text)
+        text = F.focus(st.text, starts[min(line, len(starts)) - 1])
+        if text is None:
+            return st
+        got = self.focus_cache.pop(text, None) or State(st.version, text, st.path)
+        got.diagnostics, got.diagnostics_of, got.version = st.diagnostics, st.diagnostics_of, st.version
+        self.focus_cache[text] = got
+        while len(self.focus_cache) > FOCUSED:
+            self.focus_cache.pop(next(iter(self.focus_cache)))
         return got
 
     async def on_worker(self, fn, *args):
@@ -258,6 +276,7 @@ async def hover(ls: MatcServer, params: T.HoverParams):
         if st is None:
             return None
         line, col = _at(st, params.position)
+        st = ls.focused(st, line)
         occ = st.index.at(line, col)
         loaded = st.loaded if occ is not None and occ.symbol is not None and occ.symbol.kind == "binding" else None
         # findings of an older text are at positions of that text: left out
