@@ -240,3 +240,20 @@ def test_a_document_over_the_size_limit_gets_e112_and_no_edits(server, tmp_path)
         server.send(frame(request(30 + n, method, params)))
         assert server.response(30 + n).get("result", "missing") is None
     assert server.finish() == 0
+
+
+def test_where_no_lint_process_starts_the_server_lints_itself():
+    import asyncio
+    from matc.lsp.lint_worker import lint
+    from matc.lsp.linting import Linters
+
+    class NoProcesses(Linters):
+        async def _start(self):
+            raise OSError("no processes here")
+
+    async def run():
+        linters = NoProcesses()
+        await linters.warm()
+        text = "material s { output color(front: nowhere) }\n"
+        return await linters.lint(text, "s.mat", lambda t, p: asyncio.to_thread(lint, t, p))
+    assert [d.code for d in asyncio.run(run())] == ["E104"]

@@ -37,12 +37,20 @@ class Linters:
     async def warm(self):
         """Start a process before the first lint needs one."""
         if not self.idle:
-            self.idle.append(await self._start())
+            try:
+                self.idle.append(await self._start())
+            except OSError as e:
+                log.warning("no lint process (%s): lints run in the server", e)
 
-    async def lint(self, text: str, path: str) -> list:
-        """matc lint's diagnostics of the text (matc.lsp.lint_worker.lint)."""
+    async def lint(self, text: str, path: str, in_server) -> list:
+        """matc lint's diagnostics of the text (matc.lsp.lint_worker.lint);
+        ``in_server`` (an awaitable function of text and path) lints where no
+        process can be started (a frozen interpreter, a sandbox)."""
         async with self.slots:
-            proc = self.idle.pop() if self.idle else await self._start()
+            try:
+                proc = self.idle.pop() if self.idle else await self._start()
+            except OSError:
+                return await in_server(text, path)
             done = False
             try:
                 proc.stdin.write(json.dumps({"text": text, "path": path}).encode() + b"\n")

@@ -34,6 +34,7 @@ from matc.project.fixes import fixes_for, line_starts
 from matc.lsp import features as F
 from matc.lsp.index import build_index
 from matc.lsp.linting import Linters
+from matc.lsp.lint_worker import lint as lint_in_server
 
 #: Seconds between the last edit and the lint it starts.
 DEBOUNCE_S = 0.15
@@ -157,7 +158,7 @@ class MatcServer(LanguageServer):
             await asyncio.sleep(delay)
             doc = self.workspace.get_text_document(uri)
             version, text = doc.version, doc.source
-            diags = await self.linters.lint(text, doc_path(uri))
+            diags = await self.linters.lint(text, doc_path(uri), lambda t, p: self.on_worker(lint_in_server, t, p))
             doc = self.workspace.get_text_document(uri)
             if doc.version != version or uri not in self.open_uris():
                 return
