@@ -89,40 +89,37 @@ async def request_time(make) -> float:
     return time.perf_counter() - start
 
 
-async def mat_rounds(client, directory: Path, text: str) -> dict[str, list[float]]:
-    """Open, one-character edit, hover, formatting: ROUNDS times, each on a fresh document."""
+async def mat_round(client, directory: Path, text: str, r: int, times: dict[str, list[float]]):
+    """Open, one-character edit, hover, formatting, on a fresh document."""
     lines = text.split("\n")
     last = max(i for i, s in enumerate(lines) if s.startswith("    b0 = "))
-    times: dict[str, list[float]] = {"didOpen": [], "edit": [], "hover": [], "formatting": []}
-    for r in range(ROUNDS):
-        path = directory / f"round{r}.mat"
-        uri = from_fs_path(str(path))
-        arrived: dict[int, asyncio.Event] = {1: asyncio.Event(), 2: asyncio.Event()}
-        stamps: dict[int, float] = {}
+    path = directory / f"round{r}.mat"
+    uri = from_fs_path(str(path))
+    arrived: dict[int, asyncio.Event] = {1: asyncio.Event(), 2: asyncio.Event()}
+    stamps: dict[int, float] = {}
 
-        def on_diags(params, uri=uri, arrived=arrived, stamps=stamps):
-            if params.uri == uri and params.version in arrived:
-                stamps[params.version] = time.perf_counter()
-                arrived[params.version].set()
+    def on_diags(params, uri=uri, arrived=arrived, stamps=stamps):
+        if params.uri == uri and params.version in arrived:
+            stamps[params.version] = time.perf_counter()
+            arrived[params.version].set()
 
-        client.protocol.fm.features[T.TEXT_DOCUMENT_PUBLISH_DIAGNOSTICS] = on_diags
-        start = time.perf_counter()
-        client.text_document_did_open(T.DidOpenTextDocumentParams(T.TextDocumentItem(uri, "matc", 1, text)))
-        await asyncio.wait_for(arrived[1].wait(), 600)
-        times["didOpen"].append(stamps[1] - start)
-        start = time.perf_counter()
-        client.text_document_did_change(T.DidChangeTextDocumentParams(
-            T.VersionedTextDocumentIdentifier(version=2, uri=uri),
-            [T.TextDocumentContentChangePartial(range=T.Range(T.Position(last, 9), T.Position(last, 9)),
-                                                text=" ")]))
-        times["hover"].append(await request_time(lambda: client.text_document_hover_async(T.HoverParams(
-            T.TextDocumentIdentifier(uri), T.Position(last, 4)))))
-        await asyncio.wait_for(arrived[2].wait(), 600)
-        times["edit"].append(stamps[2] - start)
-        times["formatting"].append(await request_time(lambda: client.text_document_formatting_async(
-            T.DocumentFormattingParams(T.TextDocumentIdentifier(uri), T.FormattingOptions(4, True)))))
-        client.text_document_did_close(T.DidCloseTextDocumentParams(T.TextDocumentIdentifier(uri)))
-    return times
+    client.protocol.fm.features[T.TEXT_DOCUMENT_PUBLISH_DIAGNOSTICS] = on_diags
+    start = time.perf_counter()
+    client.text_document_did_open(T.DidOpenTextDocumentParams(T.TextDocumentItem(uri, "matc", 1, text)))
+    await asyncio.wait_for(arrived[1].wait(), 600)
+    times["didOpen"].append(stamps[1] - start)
+    start = time.perf_counter()
+    client.text_document_did_change(T.DidChangeTextDocumentParams(
+        T.VersionedTextDocumentIdentifier(version=2, uri=uri),
+        [T.TextDocumentContentChangePartial(range=T.Range(T.Position(last, 9), T.Position(last, 9)),
+                                            text=" ")]))
+    times["hover"].append(await request_time(lambda: client.text_document_hover_async(T.HoverParams(
+        T.TextDocumentIdentifier(uri), T.Position(last, 4)))))
+    await asyncio.wait_for(arrived[2].wait(), 600)
+    times["edit"].append(stamps[2] - start)
+    times["formatting"].append(await request_time(lambda: client.text_document_formatting_async(
+        T.DocumentFormattingParams(T.TextDocumentIdentifier(uri), T.FormattingOptions(4, True)))))
+    client.text_document_did_close(T.DidCloseTextDocumentParams(T.TextDocumentIdentifier(uri)))
 
 
 async def server_for(root: Path):
@@ -134,15 +131,17 @@ async def server_for(root: Path):
 
 
 async def main(roots: list[Path], mat_only: bool):
-    medians: list[dict[str, float]] = []
     text = big_mat(5000)
     with tempfile.TemporaryDirectory() as d:
-        for root in roots:
-            client = await server_for(root)
-            times = await mat_rounds(client, Path(d), text)
-            medians.append({k: statistics.median(v) for k, v in times.items()})
+        clients = [await server_for(root) for root in roots]
+        times = [{"didOpen": [], "edit": [], "hover": [], "formatting": []} for _ in roots]
+        for r in range(ROUNDS):         # the trees' rounds interleaved: a change of load falls on all
+            for k, client in enumerate(clients):
+                await mat_round(client, Path(d), text, r * len(roots) + k, times[k])
+        medians = [{k: statistics.median(v) for k, v in t.items()} for t in times]
+        for root, client, m in zip(roots, clients, medians):
             print(f"{root}: {text.count(chr(10))} lines, medians of {ROUNDS}: " + ", ".join(
-                f"{k} {v * 1000:.0f} ms" for k, v in medians[-1].items()))
+                f"{k} {v * 1000:.0f} ms" for k, v in m.items()))
             await client.shutdown_session()
             await client.stop()
         for root, m in zip(roots[1:], medians[1:]):

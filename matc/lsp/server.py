@@ -103,7 +103,7 @@ class MatcServer(LanguageServer):
         self.linters = Linters()
         self.pending: dict[str, asyncio.Task] = {}
         self.states: dict[str, State] = {}
-        self.focus_cache: dict[str, State] = {}     # by text, oldest first
+        self.focus_cache: dict[tuple, State] = {}   # by (path, text), oldest first
 
     def state(self, uri: str) -> Optional[State]:
         """The state of the document's current text (made on the worker
@@ -132,14 +132,15 @@ class MatcServer(LanguageServer):
     def focused(self, st: State, line: int) -> State:
         """A state of the text with only the material at ``line`` left
         (matc.lsp.features.focus), for a hover: the last FOCUSED are kept, by
-        text, so a hover in a material an edit did not touch parses nothing."""
+        path and text, so a hover in a material an edit did not touch parses nothing."""
         starts = line_starts(st.text)
         text = F.focus(st.text, starts[min(line, len(starts)) - 1])
         if text is None:
             return st
-        got = self.focus_cache.pop(text, None) or State(st.version, text, st.path)
+        key = (st.path, text)           # the path says where its imports are
+        got = self.focus_cache.pop(key, None) or State(st.version, text, st.path)
         got.diagnostics, got.diagnostics_of, got.version = st.diagnostics, st.diagnostics_of, st.version
-        self.focus_cache[text] = got
+        self.focus_cache[key] = got
         while len(self.focus_cache) > FOCUSED:
             self.focus_cache.pop(next(iter(self.focus_cache)))
         return got
