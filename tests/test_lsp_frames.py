@@ -188,6 +188,14 @@ def _busy_lint_processes(pid: int) -> int:
     return count
 
 
+def _wait_until_idle(pid: int):
+    import time
+    deadline = time.monotonic() + 10
+    while _busy_lint_processes(pid) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert _busy_lint_processes(pid) == 0          # the stale lint was stopped, not left to finish
+
+
 def test_published_diagnostics_are_bounded_with_a_count_of_the_rest(server, tmp_path):
     from matc.lsp.server import MAX_PUBLISHED
     doc = (tmp_path / "many.mat").as_uri()
@@ -202,7 +210,7 @@ def test_published_diagnostics_are_bounded_with_a_count_of_the_rest(server, tmp_
 def test_a_long_lint_holds_up_no_other_document_and_closing_cancels_it(server, tmp_path):
     import time
     big, small = (tmp_path / "big.mat").as_uri(), (tmp_path / "small.mat").as_uri()
-    server.send(opened(big, undefined_names(60_000)))        # a minute of lint, and more on a loaded machine
+    server.send(opened(big, undefined_names(100_000)))        # 20 s of lint on a quiet machine, minutes on a loaded one
     start = time.monotonic()
     server.send(opened(small, "material s { output color(front: nowhere) }\n"))
     assert [d["code"] for d in diagnostics_of(server, small, 1)] == ["E104"]
@@ -216,15 +224,13 @@ def test_a_long_lint_holds_up_no_other_document_and_closing_cancels_it(server, t
         "textDocument": {"uri": big, "version": 2},
         "contentChanges": [{"text": "material b { output color(front: rgb(1, 0, 0)) }\n"}]}}))
     assert diagnostics_of(server, big, 2) == []
-    server.send(opened((tmp_path / "big2.mat").as_uri(), undefined_names(60_000)))
+    _wait_until_idle(server.proc.pid)
+    server.send(opened((tmp_path / "big2.mat").as_uri(), undefined_names(100_000)))
     server.send(frame({"jsonrpc": "2.0", "method": "textDocument/didClose", "params": {
         "textDocument": {"uri": (tmp_path / "big2.mat").as_uri()}}}))
     assert diagnostics_of(server, (tmp_path / "big2.mat").as_uri()) == []
-    deadline = time.monotonic() + 10
-    while _busy_lint_processes(server.proc.pid) and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert _busy_lint_processes(server.proc.pid) == 0
-    server.send(opened((tmp_path / "big3.mat").as_uri(), undefined_names(60_000)))
+    _wait_until_idle(server.proc.pid)
+    server.send(opened((tmp_path / "big3.mat").as_uri(), undefined_names(100_000)))
     assert server.finish() == 0 and time.monotonic() - start < 50     # shutdown answered mid-lint
 
 
