@@ -48,7 +48,9 @@ def workdir(tmp_path_factory):
 async def client(request, lsp_client: LanguageClient):
     # what real editors say they support: pytest-lsp checks every answer against it
     caps = pytest_lsp.client_capabilities(request.param)
-    await lsp_client.initialize_session(T.InitializeParams(capabilities=caps))
+    got = await lsp_client.initialize_session(T.InitializeParams(capabilities=caps))
+    # matc's positions are UTF-16, whatever the client would prefer (Neovim offers UTF-8 first)
+    assert got.capabilities.position_encoding in (None, T.PositionEncodingKind.Utf16)
     yield
     await lsp_client.shutdown_session()
 
@@ -189,6 +191,46 @@ async def test_a_hover_on_one_material_alone_says_what_it_says_on_the_whole_file
             assert (want and want.contents.value) == (got and got.contents.value), (line, col)
             seen += want is not None
     assert seen > 100
+
+
+async def test_random_edits_leave_the_server_with_the_clients_text(client, workdir):
+    """Incremental edits at random UTF-16 positions, astral characters and
+    new lines included: the server's formatting and diagnostics are matc
+    fmt's and matc lint's of the client's text."""
+    import random
+    rng = random.Random(25)
+    path, doc = workdir / "fuzz.mat", uri(workdir / "fuzz.mat")
+    text = "# é😀 start\nmaterial z {\n    a = rgb(1, 0, 0)\n    # 𝄞 note\n    output color(front: a)\n}\n"
+    await open_doc(client, path, text)
+
+    def units(s: str) -> int:
+        return len(s.encode("utf-16-le")) // 2
+
+    version = 1
+    for version in range(2, 46):
+        if version % 10 == 0:           # now and then a whole-document change, which also adds or removes an error
+            text = text.replace("front: a)", "front: a * nope)") if "nope" not in text else \
+                text.replace("a * nope", "a")
+            client.text_document_did_change(T.DidChangeTextDocumentParams(
+                T.VersionedTextDocumentIdentifier(version=version, uri=doc),
+                [T.TextDocumentContentChangeWholeDocument(text=text)]))
+            continue
+        lines = text.split("\n")
+        n = rng.choice([k for k, s in enumerate(lines) if s.lstrip().startswith("#")])
+        line = lines[n]
+        lo = line.index("#") + 1
+        i = rng.randint(lo, len(line))
+        j = rng.randint(i, min(len(line), i + 3))
+        new = rng.choice(["", "x", "😀", "é", "𝄞ab", " ", "\n# 😀", "\n    #"])
+        edit(client, doc, version, (n, units(line[:i])), (n, units(line[:j])), new)
+        lines[n] = line[:i] + new + line[j:]
+        text = "\n".join(lines)
+    got = await diagnostics(client, doc, version)
+    assert [(d.code, d.message, d.range.start.line, d.range.start.character) for d in got] == \
+        lint_codes(text, path)
+    edits = await client.text_document_formatting_async(T.DocumentFormattingParams(
+        T.TextDocumentIdentifier(doc), T.FormattingOptions(4, True)))
+    assert (edits[0].new_text if edits else text) == format_source(text, str(path))
 
 
 async def test_only_the_newest_version_is_published(client, workdir):

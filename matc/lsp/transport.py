@@ -35,6 +35,17 @@ def say(server, text: str, level=T.MessageType.Warning):
         pass
 
 
+def utf16_only(initialize: dict) -> None:
+    """Leave out the position encodings the client offers, so that pygls
+    settles on UTF-16, the protocol's default that every client supports:
+    the server's positions are UTF-16 (matc.lsp.features.Lines), and pygls
+    picking the client's first choice (Neovim's is UTF-8) put its edits and
+    matc's ranges in two encodings."""
+    general = ((initialize.get("params") or {}).get("capabilities") or {}).get("general")
+    if isinstance(general, dict):
+        general.pop("positionEncodings", None)
+
+
 def dispatch(server, value) -> None:
     """Hand one JSON value to pygls, answering what it would leave unanswered."""
     protocol = server.protocol
@@ -51,6 +62,8 @@ def dispatch(server, value) -> None:
     if is_request and protocol._shutdown and method != T.EXIT:
         error_response(protocol, msg_id, INVALID_REQUEST, "the server is shut down")
         return
+    if method == T.INITIALIZE:
+        utf16_only(value)
     try:
         message = protocol.structure_message(value)
     except JsonRpcException as e:
