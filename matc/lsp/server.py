@@ -9,7 +9,7 @@ level, so two parses in this process must never overlap, and the event loop
 stays free to read the next message.  Diagnostics are published DEBOUNCE_S
 after the last edit, for the version they were computed from (at most
 MAX_PUBLISHED of them); a newer edit meanwhile discards them.  A request that
-fails answers nothing (and logs why), and the server goes on.
+fails answers null (and logs why), and the server goes on.
 """
 from __future__ import annotations
 
