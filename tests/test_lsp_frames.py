@@ -120,6 +120,8 @@ def test_invalid_json_gets_a_parse_error_with_its_id(server):
 def test_params_of_the_wrong_type_get_an_invalid_params_error(server):
     server.send(frame(request(3, "textDocument/hover", "a string")))
     assert server.response(3)["error"]["code"] == -32602
+    server.send(frame(request(2, "initialize", "a string")))
+    assert server.response(2)["error"]["code"] == -32602
     server.send(frame(request(4, "no/such/method", {})))
     assert server.response(4)["error"]["code"] == -32601
     server.send(frame([1, 2]) + frame({"id": 6, "method": "shutdown"}))   # a batch; no "jsonrpc"

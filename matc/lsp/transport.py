@@ -18,7 +18,7 @@ from pygls.exceptions import JsonRpcException
 from matc.lsp.framing import FrameReader
 
 log = logging.getLogger("matc.lsp")
-PARSE_ERROR, INVALID_REQUEST = -32700, -32600
+PARSE_ERROR, INVALID_REQUEST, INTERNAL_ERROR = -32700, -32600, -32603
 
 
 def error_response(protocol, msg_id, code: int, message: str):
@@ -41,7 +41,9 @@ def utf16_only(initialize: dict) -> None:
     the server's positions are UTF-16 (matc.lsp.features.Lines), and pygls
     picking the client's first choice (Neovim's is UTF-8) put its edits and
     matc's ranges in two encodings."""
-    general = ((initialize.get("params") or {}).get("capabilities") or {}).get("general")
+    general = initialize.get("params")
+    for key in ("capabilities", "general"):
+        general = general.get(key) if isinstance(general, dict) else None
     if isinstance(general, dict):
         general.pop("positionEncodings", None)
 
@@ -99,4 +101,7 @@ async def pump(server, reader: FrameReader) -> int:
             return e.code if isinstance(e.code, int) else 0
         except Exception:
             log.exception("a message could not be handled")
+            value = frame.value
+            if isinstance(value, dict) and "id" in value and isinstance(value.get("method"), str):
+                error_response(server.protocol, value["id"], INTERNAL_ERROR, "the request could not be handled")
         await asyncio.sleep(0)      # let the handlers it started run before the next read
