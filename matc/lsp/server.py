@@ -476,7 +476,11 @@ def serve() -> None:
     code = 1
     try:
         server.protocol.set_writer(StdoutWriter(out))
-        code = asyncio.run(pump(server, FrameReader(sys.stdin.buffer)))
+        # not asyncio.run: its clean-up waits for the tasks it cancels and the
+        # executors' threads, and nothing needs cleaning before os._exit
+        loop = asyncio.new_event_loop()
+        asyncio.set_event_loop(loop)
+        code = loop.run_until_complete(pump(server, FrameReader(sys.stdin.buffer)))
     except BrokenPipeError:
         log.error("the client closed its end of the connection")
     finally:
