@@ -48,7 +48,9 @@ def workdir(tmp_path_factory):
 async def client(request, lsp_client: LanguageClient):
     # what real editors say they support: pytest-lsp checks every answer against it
     caps = pytest_lsp.client_capabilities(request.param)
-    await lsp_client.initialize_session(T.InitializeParams(capabilities=caps))
+    got = await lsp_client.initialize_session(T.InitializeParams(capabilities=caps))
+    # matc's positions are UTF-16, whatever the client would prefer (Neovim offers UTF-8 first)
+    assert got.capabilities.position_encoding in (None, T.PositionEncodingKind.Utf16)
     yield
     await lsp_client.shutdown_session()
 
@@ -150,6 +152,85 @@ async def test_hover(client, workdir):
     assert "output `color`" in hov.contents.value and "`back`" in hov.contents.value
     hov = await client.text_document_hover_async(T.HoverParams(**at(noise_line, 15, doc)))
     assert "noise value 0" in hov.contents.value            # an enum word
+
+
+async def test_hover_at_an_error_shows_it_and_what_was_meant(client, workdir):
+    path = workdir / "wrong.mat"
+    lines = ["material w {", "    l = light(direct_and_ambient, fallof: 0.1)", "    output color(front: l * nope)", "}"]
+    got = await open_doc(client, path, "\n".join(lines) + "\n")
+    assert {d.code for d in got} >= {"E104"}
+    hov = await client.text_document_hover_async(T.HoverParams(**at(1, lines[1].index("fallof") + 2, uri(path))))
+    assert hov is not None and "fallof" in hov.contents.value and "meant:" in hov.contents.value
+    assert "normal_falloff" in hov.contents.value.split("meant:")[1]
+    hov = await client.text_document_hover_async(T.HoverParams(**at(2, lines[2].index("nope") + 1, uri(path))))
+    assert hov is not None and "**E104**" in hov.contents.value and "'nope' is not defined" in hov.contents.value
+
+
+async def test_a_hover_on_one_material_alone_says_what_it_says_on_the_whole_file(workdir):
+    """The server answers a hover from the text with the other materials
+    blanked out (matc.lsp.features.focus): the same answer at every place."""
+    from matc.frontend.loader import load_source
+    from matc.lsp import features as F
+    from matc.lsp.index import build_index
+    path = str(workdir / "main.mat")
+    text = MAIN + "material other {\n    q = rgb(0.5, 0.5, 0.5)\n    output color(front: q)\n}\n"
+    lines = F.Lines(text)
+    full = (build_index(text, path), load_source(text, path))
+    parts, seen = {}, 0
+    for line, s in enumerate(text.split("\n"), 1):
+        for col in range(1, len(s) + 1):
+            offset = sum(len(x) + 1 for x in text.split("\n")[:line - 1]) + col - 1
+            focused = F.focus(text, offset)
+            if focused is None:
+                continue
+            assert focused.count("\n") == text.count("\n")
+            if focused not in parts:
+                parts[focused] = (build_index(focused, path), load_source(focused, path))
+            part = parts[focused]
+            want, got = (F.hover(ix, lines, line, col, ld) for ix, ld in (full, part))
+            assert (want and want.contents.value) == (got and got.contents.value), (line, col)
+            seen += want is not None
+    assert seen > 100
+
+
+async def test_random_edits_leave_the_server_with_the_clients_text(client, workdir):
+    """Incremental edits at random UTF-16 positions, astral characters and
+    new lines included: the server's formatting and diagnostics are matc
+    fmt's and matc lint's of the client's text."""
+    import random
+    rng = random.Random(25)
+    path, doc = workdir / "fuzz.mat", uri(workdir / "fuzz.mat")
+    text = "# é😀 start\nmaterial z {\n    a = rgb(1, 0, 0)\n    # 𝄞 note\n    output color(front: a)\n}\n"
+    await open_doc(client, path, text)
+
+    def units(s: str) -> int:
+        return len(s.encode("utf-16-le")) // 2
+
+    version = 1
+    for version in range(2, 46):
+        if version % 10 == 0:           # now and then a whole-document change, which also adds or removes an error
+            text = text.replace("front: a)", "front: a * nope)") if "nope" not in text else \
+                text.replace("a * nope", "a")
+            client.text_document_did_change(T.DidChangeTextDocumentParams(
+                T.VersionedTextDocumentIdentifier(version=version, uri=doc),
+                [T.TextDocumentContentChangeWholeDocument(text=text)]))
+            continue
+        lines = text.split("\n")
+        n = rng.choice([k for k, s in enumerate(lines) if s.lstrip().startswith("#")])
+        line = lines[n]
+        lo = line.index("#") + 1
+        i = rng.randint(lo, len(line))
+        j = rng.randint(i, min(len(line), i + 3))
+        new = rng.choice(["", "x", "😀", "é", "𝄞ab", " ", "\n# 😀", "\n    #"])
+        edit(client, doc, version, (n, units(line[:i])), (n, units(line[:j])), new)
+        lines[n] = line[:i] + new + line[j:]
+        text = "\n".join(lines)
+    got = await diagnostics(client, doc, version)
+    assert [(d.code, d.message, d.range.start.line, d.range.start.character) for d in got] == \
+        lint_codes(text, path)
+    edits = await client.text_document_formatting_async(T.DocumentFormattingParams(
+        T.TextDocumentIdentifier(doc), T.FormattingOptions(4, True)))
+    assert (edits[0].new_text if edits else text) == format_source(text, str(path))
 
 
 async def test_only_the_newest_version_is_published(client, workdir):
@@ -288,6 +369,26 @@ async def test_completion(client, workdir):
     assert std and std[0].additional_text_edits[0].new_text.startswith('import "')
 
 
+async def test_completion_leaves_out_the_arguments_given(client, workdir):
+    """By position, by keyword and by an alias (falloff: is normal_falloff:), after the cursor too."""
+    path = workdir / "given.mat"
+    lines = ["material g {", "    a = light(direct_and_ambient, )", "    b = light(falloff: 0.1, )",
+             "    r = ramp(a, mode: smooth, )", "    c = light(, falloff: rgb(1, 0, 0))", "    output color(front: a)", "}"]
+    await open_doc(client, path, "\n".join(lines) + "\n")
+
+    async def offered(line, char):
+        got = await client.text_document_completion_async(T.CompletionParams(**at(line, char, uri(path))))
+        return {i.label for i in got.items if i.label.endswith(":")}
+
+    got = await offered(1, lines[1].index(", )") + 2)
+    assert "type:" not in got and "normal_falloff:" in got
+    got = await offered(2, lines[2].index(", )") + 2)
+    assert "normal_falloff:" not in got and "type:" in got
+    assert await offered(3, lines[3].index(", )") + 2) == {"channel:"}
+    got = await offered(4, lines[4].index("(,") + 1)
+    assert "normal_falloff:" not in got and "type:" in got
+
+
 async def test_symbols_and_folding(client, workdir):
     path = workdir / "main.mat"
     await open_doc(client, path, MAIN, version=4)
@@ -329,6 +430,10 @@ async def test_a_failing_request_does_not_end_the_server(client, workdir):
     # positions past the end, documents never opened: answered, not fatal
     await client.text_document_hover_async(T.HoverParams(**at(10 ** 6, 10 ** 6, missing)))
     await client.text_document_completion_async(T.CompletionParams(**at(10 ** 6, 3, missing)))
+    assert await client.text_document_hover_async(T.HoverParams(**at(0, 0, missing))) is None
+    assert await client.text_document_formatting_async(T.DocumentFormattingParams(
+        T.TextDocumentIdentifier(missing), T.FormattingOptions(4, True))) is None
+    assert not [m.message for m in client.log_messages if "Traceback" in m.message or "failed" in m.message]
     path = workdir / "alive.mat"
     got = await open_doc(client, path, "material a { output color(front: nowhere) }\n")
     assert [d.code for d in got] == ["E104"]

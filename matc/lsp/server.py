@@ -1,26 +1,28 @@
 """``matc lint``, ``matc fmt`` and the front end as a Language Server over
 stdio (pygls and lsprotocol).
 
-Every use of the compiler runs on one worker thread: the parser keeps
-per-parse state at module level, so two parses must never overlap, and the
-event loop stays free to read the next message (a cancel, an edit) while a
-3 MB file is linted.  Diagnostics are published DEBOUNCE_S after the last
-edit, for the version they were computed from; a newer edit meanwhile
-discards them.  A request that fails answers nothing (and logs why), and the
-server goes on.
+Lints run in processes of their own (matc.lsp.linting): a newer version or
+closing the document kills the stale one, two documents lint at once, and
+the server answers meanwhile.  The requests' compiler work (hover, format,
+...) runs on one worker thread: the parser keeps per-parse state at module
+level, so two parses in this process must never overlap, and the event loop
+stays free to read the next message.  Diagnostics are published DEBOUNCE_S
+after the last edit, for the version they were computed from (at most
+MAX_PUBLISHED of them); a newer edit meanwhile discards them.  A request that
+fails answers null (and logs why), and the server goes on.
 """
 from __future__ import annotations
 
 import asyncio
 import bisect
-import dataclasses
 import functools
 import logging
 import os
-import re
+import sys
 import traceback
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Optional
 
 from lsprotocol import types as T
 from pygls.lsp.server import LanguageServer
@@ -31,9 +33,15 @@ from matc.diagnostics import MatcError, Severity
 from matc.project.fixes import fixes_for, line_starts
 from matc.lsp import features as F
 from matc.lsp.index import build_index
+from matc.lsp.linting import Linters
+from matc.lsp.lint_worker import lint as lint_in_server
 
 #: Seconds between the last edit and the lint it starts.
 DEBOUNCE_S = 0.15
+#: The most diagnostics published for one document (then one "and N more").
+MAX_PUBLISHED = 1000
+#: How many one-material states hovers keep (MatcServer.focused).
+FOCUSED = 64
 _SEVERITY = {Severity.ERROR: T.DiagnosticSeverity.Error, Severity.WARNING: T.DiagnosticSeverity.Warning,
              Severity.NOTE: T.DiagnosticSeverity.Information}
 log = logging.getLogger("matc.lsp")
@@ -46,6 +54,16 @@ def doc_path(uri: str) -> str:
     return path or uri
 
 
+def _over_the_limit(text: str, path: str) -> bool:
+    """Whether matc refuses the text (E112, over matc.limits.MAX_TEXT_BYTES):
+    the check matc lint makes, so that no request answers what lint refuses."""
+    from matc.limits import MAX_TEXT_BYTES
+    from matc.system.inputs import Source, read_text
+    if len(text) * 4 <= MAX_TEXT_BYTES:     # UTF-8 takes at most 4 bytes a character
+        return False
+    return read_text(Source(text, path))[0] is None
+
+
 class State:
     """What the server knows of one open document, for one version."""
 
@@ -53,6 +71,8 @@ class State:
         self.version, self.text, self.path = version, text, path
         self.lines = F.Lines(text)
         self.diagnostics: list = []         # matc's, as last published
+        self.diagnostics_of = None          # the version they are of
+        self.refused = _over_the_limit(text, path)
         self._index = None
         self._loaded = None
 
@@ -80,18 +100,49 @@ class MatcServer(LanguageServer):
     def __init__(self):
         super().__init__("matc", __version__, text_document_sync_kind=T.TextDocumentSyncKind.Incremental)
         self.worker = ThreadPoolExecutor(1, thread_name_prefix="matc-lsp")
+        self.linters = Linters()
         self.pending: dict[str, asyncio.Task] = {}
         self.states: dict[str, State] = {}
+        self.focus_cache: dict[tuple, State] = {}   # by (path, text), oldest first
 
-    def state(self, uri: str) -> State:
-        """The state of the document's current text (made on the worker thread)."""
-        doc = self.workspace.get_text_document(uri)
+    def state(self, uri: str) -> Optional[State]:
+        """The state of the document's current text (made on the worker
+        thread); a document never opened is read from its file as matc reads
+        any input (None when it cannot be)."""
+        if uri in self.open_uris():
+            doc = self.workspace.get_text_document(uri)
+            version, text = doc.version, doc.source
+        elif uri.startswith("file:"):
+            from matc.system.inputs import read_text
+            version, (text, _) = None, read_text(doc_path(uri))
+            if text is None:
+                return None
+        else:
+            return None
         got = self.states.get(uri)
-        if got is None or got.version != doc.version or got.text != doc.source:
-            got = State(doc.version, doc.source, doc_path(uri))
+        if got is None or got.version != version or got.text != text:
+            got = State(version, text, doc_path(uri))
             if uri in self.states:
-                got.diagnostics = self.states[uri].diagnostics
-            self.states[uri] = got
+                old = self.states[uri]
+                got.diagnostics, got.diagnostics_of = old.diagnostics, old.diagnostics_of
+            if version is not None:     # a file never opened is read again each time (it may change)
+                self.states[uri] = got
+        return got
+
+    def focused(self, st: State, line: int) -> State:
+        """A state of the text with only the material at ``line`` left
+        (matc.lsp.features.focus), for a hover: the last FOCUSED are kept, by
+        path and text, so a hover in a material an edit did not touch parses nothing."""
+        starts = line_starts(st.text)
+        text = F.focus(st.text, starts[min(line, len(starts)) - 1])
+        if text is None:
+            return st
+        key = (st.path, text)           # the path says where its imports are
+        got = self.focus_cache.pop(key, None) or State(st.version, text, st.path)
+        got.diagnostics, got.diagnostics_of, got.version = st.diagnostics, st.diagnostics_of, st.version
+        self.focus_cache[key] = got
+        while len(self.focus_cache) > FOCUSED:
+            self.focus_cache.pop(next(iter(self.focus_cache)))
         return got
 
     async def on_worker(self, fn, *args):
@@ -108,15 +159,15 @@ class MatcServer(LanguageServer):
             await asyncio.sleep(delay)
             doc = self.workspace.get_text_document(uri)
             version, text = doc.version, doc.source
-            diags = await self.on_worker(_lint, text, doc_path(uri))
+            diags = await self.linters.lint(text, doc_path(uri), lambda t, p: self.on_worker(lint_in_server, t, p))
             doc = self.workspace.get_text_document(uri)
             if doc.version != version or uri not in self.open_uris():
                 return
             self.states.pop(uri, None)
             st = await self.on_worker(self.state, uri)
-            st.diagnostics = diags
+            st.diagnostics, st.diagnostics_of = diags, version
             self.text_document_publish_diagnostics(T.PublishDiagnosticsParams(
-                uri, [to_lsp(d, st) for d in diags], version=version))
+                uri, published(diags, st), version=version))
         except asyncio.CancelledError:
             pass
         except Exception:       # a lint that fails must not end the server
@@ -126,43 +177,17 @@ class MatcServer(LanguageServer):
         return self.workspace.text_documents.keys()
 
 
-_IMPORT = re.compile(r'^[ \t]*import[ \t]+("[^"\n]*")', re.M)
-
-
-def _lint(text: str, path: str) -> list:
-    """matc lint's diagnostics of the text; one in an imported file is shown
-    on the import that reads it (its message says where, a note points there)."""
-    from matc import api
-    from matc.system.inputs import Source
-    res = api.lint(Source(text, path))
-    here = [d for d in res.diagnostics if d.span is None or d.span.file == path]
-    elsewhere = [d for d in res.diagnostics if d not in here]
-    return here + _on_imports(elsewhere, text, path) if elsewhere else here
-
-
-def _on_imports(diags, text: str, path: str) -> list:
-    from matc.display import display_path
-    from matc.diagnostics import Note
-    from matc.project.fixes import line_starts
-    from matc.frontend.loader import resolve_import
-    from matc.ir.fragments import Span
-    starts = line_starts(text)
-    imports = []
-    for m in _IMPORT.finditer(text):
-        line = bisect.bisect_right(starts, m.start(1)) - 1
-        col = m.start(1) - starts[line] + 1
-        target, _ = resolve_import(m.group(1)[1:-1], path)
-        imports.append((os.path.realpath(target) if target else None,
-                        Span(path, line + 1, col, line + 1, col + len(m.group(1)))))
-    if not imports:
-        return []
-    out = []
-    for d in diags:
-        real = os.path.realpath(d.span.file)
-        span = next((sp for t, sp in imports if t == real), imports[0][1])
-        out.append(dataclasses.replace(d, message=f"in {display_path(d.span.file)}:{d.span.line}:{d.span.col}: "
-                                                  f"{d.message}", span=span, notes=(Note("here", d.span),)))
-    return out
+def published(diags: list, st: State) -> list:
+    """The diagnostics sent for a document: the first MAX_PUBLISHED in matc
+    lint's order and, past them, one that says how many more there are."""
+    shown = [to_lsp(d, st) for d in diags[:MAX_PUBLISHED]]
+    if len(diags) > MAX_PUBLISHED:
+        rest = len(diags) - MAX_PUBLISHED
+        first = diags[MAX_PUBLISHED]
+        rng = st.lines.range(first.span) if first.span else T.Range(T.Position(0, 0), T.Position(0, 0))
+        shown.append(T.Diagnostic(rng, f"and {rest} more finding{'s' * (rest != 1)} (matc lint shows them all)",
+                                  severity=T.DiagnosticSeverity.Information, source="matc"))
+    return shown
 
 
 def to_lsp(d, st: State) -> T.Diagnostic:
@@ -174,10 +199,12 @@ def to_lsp(d, st: State) -> T.Diagnostic:
 
 
 def log_failure(ls: LanguageServer, what: str):
-    text = traceback.format_exc()
-    log.error("%s failed: %s", what, text)
+    """The traceback on standard error; the editor gets one line."""
+    log.error("%s failed: %s", what, traceback.format_exc())
+    e = sys.exc_info()[1]
     try:
-        ls.window_log_message(T.LogMessageParams(T.MessageType.Error, f"matc lsp: {what} failed:\n{text}"))
+        ls.window_log_message(T.LogMessageParams(T.MessageType.Error, f"matc lsp: {what} failed: "
+                                                                      f"{type(e).__name__}: {e}"))
     except Exception:
         pass
 
@@ -200,6 +227,11 @@ def guarded(what: str):
                 return None
         return run
     return wrap
+
+
+@server.feature(T.INITIALIZED)
+async def initialized(ls: MatcServer, params: T.InitializedParams):
+    await ls.linters.warm()
 
 
 @server.feature(T.TEXT_DOCUMENT_DID_OPEN)
@@ -228,8 +260,10 @@ async def did_close(ls: MatcServer, params: T.DidCloseTextDocumentParams):
 
 
 def _source_state(ls: MatcServer, uri: str):
+    """The state requests work on: None (they answer null) for a document
+    that cannot be read, is over matc's size limit, or is no matc source."""
     st = ls.state(uri)
-    return st if st.is_source() else None
+    return st if st is not None and not st.refused and st.is_source() else None
 
 
 def _at(st: State, pos: T.Position):
@@ -244,9 +278,12 @@ async def hover(ls: MatcServer, params: T.HoverParams):
         if st is None:
             return None
         line, col = _at(st, params.position)
+        st = ls.focused(st, line)
         occ = st.index.at(line, col)
         loaded = st.loaded if occ is not None and occ.symbol is not None and occ.symbol.kind == "binding" else None
-        return F.hover(st.index, st.lines, line, col, loaded)
+        # findings of an older text are at positions of that text: left out
+        diags = st.diagnostics if st.diagnostics_of == st.version else ()
+        return F.hover(st.index, st.lines, line, col, loaded, diags)
     return await ls.on_worker(work)
 
 
@@ -427,11 +464,30 @@ def serve() -> None:
     """Answer the client on standard input and output until it says exit.
     The protocol gets its own handle on standard output (the server closes
     it at exit) and sys.stdout goes to standard error meanwhile, so that
-    nothing printed by accident corrupts a message."""
-    import sys
+    nothing printed by accident corrupts a message.  Messages are read by
+    matc.lsp.framing (pygls's reader goes silent at the first bad frame).
+    The process ends with os._exit: a lint still running on the worker, or
+    the reader blocked on standard input, must not keep it alive."""
+    from pygls.io_ import StdoutWriter
+    from matc.lsp.framing import FrameReader
+    from matc.lsp.transport import pump
     out = os.fdopen(os.dup(sys.__stdout__.fileno()), "wb", buffering=0)
     saved, sys.stdout = sys.stdout, sys.stderr
+    code = 1
     try:
-        server.start_io(sys.stdin.buffer, out)
+        server.protocol.set_writer(StdoutWriter(out))
+        # not asyncio.run: its clean-up waits for the tasks it cancels and the
+        # executors' threads, and nothing needs cleaning before os._exit
+        loop = asyncio.new_event_loop()
+        asyncio.set_event_loop(loop)
+        code = loop.run_until_complete(pump(server, FrameReader(sys.stdin.buffer)))
+    except BrokenPipeError:
+        log.error("the client closed its end of the connection")
     finally:
         sys.stdout = saved
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+    os._exit(code)

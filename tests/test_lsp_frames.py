@@ -1,0 +1,267 @@
+"""matc lsp over raw bytes: malformed frames never silence the server, and
+every request gets a response or an error (issue 25)."""
+from __future__ import annotations
+
+import io
+import json
+import os
+import queue
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("pygls")
+from matc.lsp.framing import FrameReader  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+WAIT_S = 60
+
+
+def frame(obj, *, header="Content-Length: {n}\r\n\r\n", delta=0) -> bytes:
+    body = json.dumps(obj).encode()
+    return header.format(n=len(body) + delta).encode() + body
+
+
+def request(msg_id, method, params=None):
+    msg = {"jsonrpc": "2.0", "id": msg_id, "method": method}
+    if params is not None:
+        msg["params"] = params
+    return msg
+
+
+class Server:
+    """`python -m matc lsp` and a thread that reads its messages."""
+
+    def __init__(self, tmp_path):
+        self.proc = subprocess.Popen([sys.executable, "-m", "matc", "lsp"], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, stderr=open(tmp_path / "stderr", "wb"),
+                                     env={**os.environ, "PYTHONPATH": str(ROOT)}, cwd=tmp_path)
+        self.stderr = tmp_path / "stderr"
+        self.got: queue.Queue = queue.Queue()
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self):
+        reader = FrameReader(self.proc.stdout)
+        while (f := reader.read()) is not None:
+            self.got.put(f.value)
+        self.got.put(None)
+
+    def send(self, data: bytes):
+        self.proc.stdin.write(data)
+        self.proc.stdin.flush()
+
+    def response(self, msg_id):
+        """The response to msg_id (notifications and other responses skipped)."""
+        while True:
+            msg = self.got.get(timeout=WAIT_S)
+            assert msg is not None, "the server ended"
+            if "method" not in msg and msg.get("id") == msg_id:
+                return msg
+
+    def start(self):
+        self.send(frame(request(1, "initialize", {"capabilities": {}, "processId": None})))
+        assert "result" in self.response(1)
+        self.send(frame({"jsonrpc": "2.0", "method": "initialized", "params": {}}))
+
+    def finish(self) -> int:
+        self.send(frame(request(999, "shutdown")))
+        assert self.response(999).get("result", "missing") is None
+        self.send(frame({"jsonrpc": "2.0", "method": "exit"}))
+        return self.proc.wait(timeout=WAIT_S)
+
+
+@pytest.fixture
+def server(tmp_path):
+    s = Server(tmp_path)
+    s.start()
+    yield s
+    if s.proc.poll() is None:
+        s.proc.kill()
+        s.proc.wait()
+
+
+HOVER = {"textDocument": {"uri": "untitled:x.mat"}, "position": {"line": 0, "character": 0}}
+HOVER7 = request(7, "textDocument/hover", HOVER)
+
+
+@pytest.mark.parametrize("name, data", [
+    ("length not a number", frame(HOVER7, header="Content-Length: abc\r\n\r\n")),
+    ("length 20 short", frame(HOVER7, delta=-20)),
+    ("length 10 long", frame(HOVER7, delta=10)),
+    ("no Content-Length", frame(HOVER7, header="Content-Type: application/json\r\n\r\n")),
+    ("lower case", frame(HOVER7, header="content-length: {n}\r\n\r\n")),
+    ("no space", frame(HOVER7, header="Content-Length:{n}\r\n\r\n")),
+    ("LF only", frame(HOVER7, header="Content-Length: {n}\n\n")),
+    ("garbage first", b"\x00\xffgarbage\r\nmore garbage{{{\r\n" + frame(HOVER7)),
+])
+def test_a_malformed_frame_is_read_or_skipped_and_the_server_goes_on(server, name, data):
+    # the message is answered where it can be read (all but garbage), and the next one is
+    server.send(data + frame(request(8, "textDocument/hover", HOVER)))
+    if name != "garbage first":
+        assert server.response(7).get("result", "missing") is None
+    assert server.response(8).get("result", "missing") is None
+    assert server.finish() == 0
+    log = server.stderr.read_text()
+    assert log.count("malformed input") == (0 if name in ("lower case", "no space", "LF only") else 1)
+
+
+def test_invalid_json_gets_a_parse_error_with_its_id(server):
+    server.send(b'Content-Length: 30\r\n\r\n{"jsonrpc": "2.0", "id": 5, !}')
+    err = server.response(5)["error"]
+    assert err["code"] == -32700
+    server.send(b"Content-Length: 5\r\n\r\n{]}]}")        # no id to be seen: id null
+    assert server.response(None)["error"]["code"] == -32700
+    assert server.finish() == 0
+
+
+def test_params_of_the_wrong_type_get_an_invalid_params_error(server):
+    server.send(frame(request(3, "textDocument/hover", "a string")))
+    assert server.response(3)["error"]["code"] == -32602
+    server.send(frame(request(2, "initialize", "a string")))
+    assert server.response(2)["error"]["code"] == -32602
+    server.send(frame(request(4, "no/such/method", {})))
+    assert server.response(4)["error"]["code"] == -32601
+    server.send(frame([1, 2]) + frame({"id": 6, "method": "shutdown"}))   # a batch; no "jsonrpc"
+    assert server.response(None)["error"]["code"] == -32600
+    assert server.response(6)["error"]["code"] == -32600
+    server.send(frame(request(9, "shutdown")))
+    assert "result" in server.response(9)
+    server.send(frame(request(10, "textDocument/hover", HOVER)))            # after shutdown: an error
+    assert server.response(10)["error"]["code"] == -32600
+    server.send(frame({"jsonrpc": "2.0", "method": "exit"}))
+    assert server.proc.wait(timeout=WAIT_S) == 0
+
+
+def test_a_stream_that_cannot_be_resynchronised_ends_the_server_with_a_reason(server):
+    server.send(b"Content-Length: 50\r\n\r\n" + b"no json here at all " * 4)
+    server.proc.stdin.close()
+    assert server.proc.wait(timeout=WAIT_S) == 1
+    assert "stopping:" in server.stderr.read_text()
+
+
+def test_the_reader_takes_what_can_be_read():
+    msgs = [request(i, "m", {"text": "é😀" * i}) for i in range(3)]
+    data = (frame(msgs[0], delta=3) + b"\n\ngarbage\n" + frame(msgs[1], header="CONTENT-LENGTH :{n}\n\n")
+            + frame(msgs[2], delta=-7))
+    reader = FrameReader(io.BufferedReader(io.BytesIO(data), 7))      # reads of a few bytes at a time
+    got = []
+    while (f := reader.read()) is not None:
+        got.append(f.value)
+    assert got == msgs and reader.end_reason is None
+    reader = FrameReader(io.BytesIO(b"Content-Length: 99999999999\r\n\r\n{\"id\": 4" + b" " * 100))
+    f = reader.read()
+    assert f.invalid is not None and f.invalid.id == 4 and "more than" in f.invalid.reason
+
+
+def opened(uri: str, text: str, version: int = 1) -> bytes:
+    return frame({"jsonrpc": "2.0", "method": "textDocument/didOpen", "params": {"textDocument": {
+        "uri": uri, "languageId": "matc", "version": version, "text": text}}})
+
+
+def undefined_names(n: int) -> str:
+    return "".join(f"material m{i} {{ output color(front: nope{i}) }}\n" for i in range(n))
+
+
+def diagnostics_of(server, uri: str, version=None) -> list:
+    while True:
+        msg = server.got.get(timeout=WAIT_S)
+        assert msg is not None, "the server ended"
+        p = msg.get("params") or {}
+        if msg.get("method") == "textDocument/publishDiagnostics" and p["uri"] == uri and \
+                (version is None or p.get("version") == version):
+            return p["diagnostics"]
+
+
+def _busy_lint_processes(pid: int) -> int:
+    """The server's lint processes with a thread running (not all waiting for work)."""
+    count = 0
+    for proc in Path("/proc").glob("[0-9]*"):
+        try:
+            ppid = int((proc / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            if ppid != pid or b"lint_worker" not in (proc / "cmdline").read_bytes():
+                continue
+            states = [t.read_text().rsplit(")", 1)[1].split()[0] for t in proc.glob("task/*/stat")]
+        except (OSError, ValueError, IndexError):
+            continue
+        count += any(s in "RD" for s in states)
+    return count
+
+
+def _wait_until_idle(pid: int):
+    import time
+    deadline = time.monotonic() + 10
+    while _busy_lint_processes(pid) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert _busy_lint_processes(pid) == 0          # the stale lint was stopped, not left to finish
+
+
+def test_published_diagnostics_are_bounded_with_a_count_of_the_rest(server, tmp_path):
+    from matc.lsp.server import MAX_PUBLISHED
+    doc = (tmp_path / "many.mat").as_uri()
+    server.send(opened(doc, undefined_names(MAX_PUBLISHED + 25)))
+    got = diagnostics_of(server, doc, 1)
+    assert len(got) == MAX_PUBLISHED + 1 and all(d["code"] == "E104" for d in got[:-1])
+    assert got[-1]["message"].startswith("and 25 more findings") and got[-1]["range"]["start"]["line"] == MAX_PUBLISHED
+    assert server.finish() == 0
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="counts processes in /proc")
+def test_a_long_lint_holds_up_no_other_document_and_closing_cancels_it(server, tmp_path):
+    import time
+    big, small = (tmp_path / "big.mat").as_uri(), (tmp_path / "small.mat").as_uri()
+    server.send(opened(big, undefined_names(100_000)))        # 20 s of lint on a quiet machine, minutes on a loaded one
+    start = time.monotonic()
+    server.send(opened(small, "material s { output color(front: nowhere) }\n"))
+    assert [d["code"] for d in diagnostics_of(server, small, 1)] == ["E104"]
+    server.send(frame(request(20, "textDocument/hover", {"textDocument": {"uri": small},
+                                                         "position": {"line": 0, "character": 35}})))
+    assert "result" in server.response(20)
+    assert time.monotonic() - start < 20          # neither waited for the big document's lint
+    assert _busy_lint_processes(server.proc.pid) == 1
+    # a newer version of the big document: its stale lint is killed, the new text linted at once
+    server.send(frame({"jsonrpc": "2.0", "method": "textDocument/didChange", "params": {
+        "textDocument": {"uri": big, "version": 2},
+        "contentChanges": [{"text": "material b { output color(front: rgb(1, 0, 0)) }\n"}]}}))
+    assert diagnostics_of(server, big, 2) == []
+    _wait_until_idle(server.proc.pid)
+    server.send(opened((tmp_path / "big2.mat").as_uri(), undefined_names(100_000)))
+    server.send(frame({"jsonrpc": "2.0", "method": "textDocument/didClose", "params": {
+        "textDocument": {"uri": (tmp_path / "big2.mat").as_uri()}}}))
+    assert diagnostics_of(server, (tmp_path / "big2.mat").as_uri()) == []
+    _wait_until_idle(server.proc.pid)
+    server.send(opened((tmp_path / "big3.mat").as_uri(), undefined_names(100_000)))
+    assert server.finish() == 0 and time.monotonic() - start < 50     # shutdown answered mid-lint
+
+
+def test_a_document_over_the_size_limit_gets_e112_and_no_edits(server, tmp_path):
+    from matc.limits import MAX_TEXT_BYTES
+    doc = (tmp_path / "huge.mat").as_uri()
+    line = "# " + "x" * 1000 + "\n"
+    server.send(opened(doc, "material h { output color(front: view()) }\n" + line * (MAX_TEXT_BYTES // len(line) + 1)))
+    assert [d["code"] for d in diagnostics_of(server, doc, 1)] == ["E112"]
+    for n, method in enumerate(("textDocument/formatting", "textDocument/foldingRange", "textDocument/hover")):
+        params = {"textDocument": {"uri": doc}, "options": {"tabSize": 4, "insertSpaces": True},
+                  "position": {"line": 0, "character": 0}}
+        server.send(frame(request(30 + n, method, params)))
+        assert server.response(30 + n).get("result", "missing") is None
+    assert server.finish() == 0
+
+
+def test_where_no_lint_process_starts_the_server_lints_itself():
+    import asyncio
+    from matc.lsp.lint_worker import lint
+    from matc.lsp.linting import Linters
+
+    class NoProcesses(Linters):
+        async def _start(self):
+            raise OSError("no processes here")
+
+    async def run():
+        linters = NoProcesses()
+        await linters.warm()
+        text = "material s { output color(front: nowhere) }\n"
+        return await linters.lint(text, "s.mat", lambda t, p: asyncio.to_thread(lint, t, p))
+    assert [d.code for d in asyncio.run(run())] == ["E104"]
