@@ -16,7 +16,9 @@ MAX_EXCERPT_CHARS = 160
 MAX_SHOWN_CHARS = 200
 #: Expression nesting the front end accepts (E109 beyond).
 MAX_NESTING = 100_000
-#: Texels one bitmap may declare (a VML bitmap node, a --bitmap image).
+#: Texels one bitmap may declare (a VML bitmap node; an image bound by --bitmap,
+#: a scene file or a bitmaps/ folder, checked from its header: 4 GiB of RGBA
+#: float at this size).
 MAX_BITMAP_TEXELS = 1 << 28
 #: Texels of an image environment (--environment image:FILE): it is held
 #: whole as float32 (384 MiB of RGB at 8192 x 4096), whatever its file's size.

@@ -145,3 +145,63 @@ def test_image_environment_is_looked_up_by_direction(tmp_path):
                     dtype=F64)[0].tolist() == [1, 1, 1]
     front_t = mat("material m { output color(transparency()) }")
     assert evaluate(front_t, points=plane_points(1, 1), context=ctx, dtype=F64)[0].tolist() == [0, 0, 0]
+
+
+def huge_png(path, width=16385, height=16384):
+    """A 65-byte PNG whose header claims ``width`` x ``height`` (no pixel data):
+    read whole as float it would take 3.2 GB."""
+    import struct
+    import zlib
+
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))
+                     + chunk(b"IDAT", zlib.compress(b"")) + chunk(b"IEND", b""))
+    return str(path)
+
+
+def test_a_bitmap_above_the_limit_is_refused_from_its_header(tmp_path, monkeypatch):
+    import matc.runtime.evaluate as evaluate_mod
+    path = write(tmp_path / "b.exr", np.zeros((4, 5, 3)))
+    cached = write(tmp_path / "c.exr", np.zeros((4, 5, 3)))
+    assert load_image(cached).pixels.shape == (4, 5, 3)
+    monkeypatch.setattr(evaluate_mod, "MAX_BITMAP_TEXELS", 16)     # 20 texels: over a lowered limit
+    monkeypatch.setattr(evaluate_mod, "_read_pixels", lambda *a: pytest.fail("pixels read"))
+    diags = check_context(mat(TEX.format(extra="")), "color", "front", BakeContext(bitmaps={4: path}))
+    assert [d.code for d in diags] == ["E703"]
+    assert "5x4, 20 texels: at most 16 (4x4)" in diags[0].message and "b.exr" in diags[0].message
+    with pytest.raises(MatcError) as e:       # an image already read is checked as well
+        load_image(cached)
+    assert "at most 16" in e.value.diagnostics[0].message
+    monkeypatch.undo()
+    assert load_image(path).pixels.shape == (4, 5, 3)
+
+
+BIG_BITMAP_MAT = 'material t { output color(texture(4, geometry("map_u"), r: "color_r", g: "color_g", b: "")) }'
+
+
+@pytest.mark.parametrize("how", ["option", "scene", "shipped"])
+def test_every_bitmap_source_refuses_a_huge_header_before_reading_it(tmp_path, how):
+    """--bitmap, a scene file's bitmaps and a material's bitmaps/ folder: a PNG
+    that claims 16385 x 16384 is E703, exit 2, under 2 GiB of address space."""
+    from matc.limits import MAX_BITMAP_TEXELS
+    from robust_support import run_subprocess
+    src = tmp_path / "t.mat"
+    src.write_text(BIG_BITMAP_MAT)
+    extra = []
+    if how == "shipped":
+        (tmp_path / "bitmaps").mkdir()
+        huge_png(tmp_path / "bitmaps" / "4.png")
+    else:
+        png = huge_png(tmp_path / "big.png")
+        if how == "option":
+            extra = ["--bitmap", f"4={png}"]
+        else:
+            (tmp_path / "scene.json").write_text('{"bitmaps": {"4": "big.png"}}')
+            extra = ["--scene", str(tmp_path / "scene.json")]
+    out = tmp_path / "o.png"
+    r = run_subprocess(["bake", str(src), "-o", str(out), "--size", "8", *extra], memory_bytes=2 << 30,
+                       timeout=120)
+    err = r.err.decode()
+    assert r.status == 2 and "[E703]" in err and "16385x16384" in err and str(MAX_BITMAP_TEXELS) in err, err
+    assert "Traceback" not in err and not out.exists()

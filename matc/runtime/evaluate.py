@@ -69,7 +69,7 @@ import numpy as np
 from matc.runtime.context import BakeContext, bake_directions, normalize
 from matc.diagnostics import Diagnostic, MatcError, diag
 from matc.display import display
-from matc.limits import MAX_ENVIRONMENT_TEXELS, MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, MAX_ROW_SAMPLES, MAX_SAMPLES
+from matc.limits import MAX_BITMAP_TEXELS, MAX_ENVIRONMENT_TEXELS, MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, MAX_ROW_SAMPLES, MAX_SAMPLES
 from matc.ir.fragments import Fragment, FragmentType, Geometry, Light, Material, Reflection, Texture, Transparency
 from matc.passes.fold import known_constants
 from matc.runtime.noise import NoiseMath
@@ -127,10 +127,13 @@ def load_environment(path: str) -> Image:
     return load_image(path, max_texels=MAX_ENVIRONMENT_TEXELS, what="environment")
 
 
-def load_image(path: str, *, max_texels: Optional[int] = None, what: str = "image") -> Image:
+def load_image(path: str, *, max_texels: Optional[int] = None, what: str = "bitmap") -> Image:
     """Read an image with OpenImageIO (any format it reads); cached by path and
-    mtime.  One of more than ``max_texels`` texels is E703 once its header is
-    read, before its pixels are (they are held as float32)."""
+    mtime.  One of more than ``max_texels`` texels (default MAX_BITMAP_TEXELS,
+    looked up at the call: every bitmap, from --bitmap, a scene file or a
+    material's bitmaps/ folder, comes through here) is E703 once its header
+    is read, before its pixels are (they are held whole as float32)."""
+    max_texels = MAX_BITMAP_TEXELS if max_texels is None else max_texels
     from matc.display import display_path
     shown = display_path(path)      # a scene file may name anything, control characters included
     try:
@@ -193,11 +196,14 @@ def _read_pixels(inp, spec) -> Optional[np.ndarray]:
     return px
 
 
-def _check_texels(shown: str, width: int, height: int, max_texels: Optional[int], what: str) -> None:
-    if max_texels is not None and width * height > max_texels:
-        side = math.isqrt(max_texels // 2)
+def _check_texels(shown: str, width: int, height: int, max_texels: int, what: str) -> None:
+    if width * height > max_texels:
+        square = math.isqrt(max_texels)
+        # an environment is 2:1 (latitude-longitude), a bitmap as likely square
+        side = f"{square}x{square}" if square * square == max_texels else \
+            f"{2 * math.isqrt(max_texels // 2)}x{math.isqrt(max_texels // 2)}"
         raise MatcError([diag("E703", f"{what} {shown} is {width}x{height}, {width * height} texels: at most "
-                                      f"{max_texels} ({2 * side}x{side}), as it is held in memory as float; "
+                                      f"{max_texels} ({side}), as it is held in memory as float; "
                                       f"scale it down")])
 
 

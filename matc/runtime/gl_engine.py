@@ -230,7 +230,7 @@ def _bind_scene(shader, interface, material, context, dtype):
     """Textures and the uniforms the shader's initialisers cannot hold (they
     come from files): bitmaps, the environment image and its irradiance."""
     import moderngl
-    from matc.runtime.evaluate import _Evaluator, _image, load_image
+    from matc.runtime.evaluate import _Evaluator, _image, load_environment
 
     ctx = gl_context()
     # Every uniform's value, set explicitly: initialisers cannot hold NaN, and
@@ -250,7 +250,7 @@ def _bind_scene(shader, interface, material, context, dtype):
             env = context.environment
             if env.kind != "image":
                 continue
-            img = load_image(env.file or "")
+            img = load_environment(env.file or "")
             px = _rgba(img, ("R", "G", "B", "A")) if img.pixels.shape[2] >= 3 else \
                 _rgba(img, ("color_r", "color_g", "color_b", "alpha"))
             what = "the environment image"
