@@ -34,12 +34,6 @@ MAX_SAMPLES = 1024
 #: measured, a band of this many points of the stdlib marble peaks at about
 #: 120 MB with two threads (2^20 points: 454 MB).
 MAX_ROW_SAMPLES = 1 << 18
-#: Pixels of a mip-mapped bake (--mipmap, .tx): OpenImageIO's make_texture
-#: takes the whole image, and holds about 30 bytes a pixel making the levels
-#: (measured: level 0 as the file's pixels, a float copy, the levels), 1.9 GiB
-#: at this size; a 16384² map would take 7.5 GiB.  Read back from a file it
-#: takes the same (make_texture reads the file whole).
-MAX_MIPMAP_PIXELS = 8192 * 8192
 #: Side of a preview, which holds its whole image (float64 RGB, 24 bytes a
 #: pixel: 400 MB at this size).
 MAX_PREVIEW_SIZE = 4096

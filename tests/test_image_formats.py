@@ -158,17 +158,6 @@ def test_combinations_that_make_no_sense_are_usage_errors(kind, asked, words):
     assert [x.code for x in d] == ["E901"] and words in d[0].message
 
 
-def test_a_mipmap_above_the_limit_is_refused_naming_it():
-    from matc.limits import MAX_MIPMAP_PIXELS
-    assert choose_encoding("tx", "color", size=(8192, 8192)).mipmap         # at the limit: made
-    for kind, mipmap in (("tx", False), ("exr", True)):
-        with pytest.raises(MatcError) as e:
-            choose_encoding(kind, "color", mipmap=mipmap, size=(16384, 16384))
-        msg = e.value.diagnostics[0].message
-        assert e.value.diagnostics[0].code == "E901" and str(MAX_MIPMAP_PIXELS) in msg and "16384x16384" in msg
-    assert not choose_encoding("exr", "color", size=(16384, 16384)).mipmap  # streamed: no limit
-
-
 def test_every_problem_of_one_request_is_reported():
     with pytest.raises(MatcError) as e:
         choose_encoding("png", "data", pixel_type="float", compression="piz")
@@ -204,10 +193,7 @@ def run(*args):
     ("a.jpg", []),
     ("a.png", ["--format", "half"]),            # the old spelling of --pixel-type is checked alike
     ("a.tif", ["--compression", "piz"]),
-    ("a.tx", ["--size", "8193x8192"]),          # make_texture's whole image: matc.limits.MAX_MIPMAP_PIXELS
-    ("a.exr", ["--size", "16384", "--mipmap"]),
-    ("{map}.exr", ["--size", "16384", "--mipmap", "--map", "color", "--map", "height"]),
-    ("{map}.tx", ["--size", "8192", "--map", "color", "--map", "height"]),     # each alone would be made
+    ("a.png", ["--mipmap"]),
 ])
 def test_cli_refuses_nonsense_with_exit_2_and_writes_nothing(tmp_path, out, options):
     r = run("bake", MARBLE, "-o", str(tmp_path / out), "--size", "8", *options)
@@ -244,3 +230,54 @@ def test_a_manifest_format_applies_to_the_files_that_have_one():
         settings, _ = bake_request(t, ROOT)
         assert settings.format == want
         assert ("--pixel-type float" in bake_command(t)) == (want is not None)
+
+
+def box_levels(px):
+    """Every level below ``px`` as the streamed writer makes it: each the 2 x 2
+    mean of the one above, rounded down in size, the last row and column of
+    an odd size the mean of three."""
+    def halve(a, axis):
+        n = a.shape[axis]
+        m = max(1, n // 2)
+        cuts = [2 * i for i in range(m)] + [n]
+        return np.stack([np.take(a, range(cuts[i], cuts[i + 1]), axis=axis).mean(axis=axis)
+                         for i in range(m)], axis=axis)
+    levels = []
+    while px.shape[:2] != (1, 1):
+        px = halve(halve(px, 0), 1)
+        levels.append(px)
+    return levels
+
+
+@pytest.mark.parametrize("name, size", [("o.tx", (37, 21)), ("o.exr", (20, 9)), ("p.tx", (130, 70))])
+def test_a_texture_is_written_in_bands_with_box_filtered_levels(tmp_path, name, size):
+    out = tmp_path / name
+    s = BakeSettings(width=size[0], height=size[1], format="float", mipmap=True)
+    bake_to_file(marble(), s, str(out), band_points=size[0] * 3)        # bands of 3 rows: no strip is whole
+    top = bake_array(marble(), s)
+    want = box_levels(top.astype(np.float64))
+    spec, px, _, levels = read(out)
+    assert levels == len(want) + 1 and np.array_equal(px, top)
+    assert (spec.tile_width, spec.tile_height) == (64, 64)
+    assert spec.get_string_attribute("textureformat") == "Plain Texture"
+    assert spec.get_string_attribute("wrapmodes") == "black,black"
+    for k, level in enumerate(want, start=1):
+        got_spec, got, _, _ = read(out, miplevel=k)
+        assert got.shape == level.shape and np.allclose(got, level, rtol=1e-5, atol=1e-6), k
+
+
+def test_a_texture_is_made_in_bands_not_whole(tmp_path):
+    """OpenImageIO's make_texture held about 30 bytes a pixel (120 MiB above
+    the start at 2048², 2 GiB at 8192²): the levels are made as bands come."""
+    import sys
+    sys.path.insert(0, os.path.join(ROOT, "bench"))
+    from bench_memory import child
+    src = tmp_path / "u.mat"
+    src.write_text('material u { output color(geometry("map_u", "map_v", "")) }')
+    peaks = {}
+    for n in (16, 2048):
+        rc, peaks[n], last = child(["bake", str(src), "-o", str(tmp_path / f"{n}.tx"), "--size", str(n),
+                                    "--samples", "1", "--engine", "numpy"])
+        assert rc == 0, last
+    assert read(tmp_path / "2048.tx")[3] == 12
+    assert peaks[2048] - peaks[16] < 40 << 20, peaks

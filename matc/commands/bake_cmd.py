@@ -11,7 +11,7 @@ from matc import api
 from matc.runtime import engines as _engines
 from matc.diagnostics import Severity
 from matc.display import display
-from matc.limits import MAX_MIPMAP_PIXELS, MAX_SAMPLES
+from matc.limits import MAX_SAMPLES
 from matc.commands.common import show
 from matc.commands.options import (FINITE, INPUT_KINDS, SAMPLES, SIZE, LABEL_RENAMES, Renamed, RenamedOptions,
                                    approx_error_option, color_option, input_kind)
@@ -80,8 +80,8 @@ class _Progress:
               help="Lossless zip (the default), piz or none; dwaa is lossy.  .exr takes all four, .tif and .tx "
                    "zip or none, .png none of them.")
 @click.option("--mipmap", is_flag=True,
-              help="A tiled, mip-mapped .exr, as engines and renderers stream (.tx always is); made whole in "
-                   f"memory, so at most {MAX_MIPMAP_PIXELS} pixels (8192x8192).")
+              help="A tiled, mip-mapped .exr, as engines and renderers stream (.tx always is); written in "
+                   "bands like any other file, at any size.")
 @click.option("--engine", default="auto", show_default=True, help=_engines.help_text())
 @click.option("--scene", type=click.Path(dir_okay=False), help="A scene file (JSON): see matc-bake(1).")
 @click.option("--layer", "layers", multiple=True, metavar="NAME=SOURCE",

@@ -462,8 +462,7 @@ class _Constancy:
 def encoding_of(settings: BakeSettings, kind: str) -> Encoding:
     """The encoding of a ``kind`` file of this bake (image_files.choose_encoding)."""
     return choose_encoding(kind, settings.role, bits=settings.bits, pixel_type=settings.format,
-                           compression=settings.compression, mipmap=settings.mipmap,
-                           size=(settings.width, settings.height))
+                           compression=settings.compression, mipmap=settings.mipmap)
 
 
 class _Behind:

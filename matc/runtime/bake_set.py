@@ -39,7 +39,6 @@ from matc.runtime.evaluate import plane_points, sample_offsets, surface_points
 from matc.runtime.maps import MapOptions, SetPlan
 from matc.runtime.seam import SeamMeter
 from matc.runtime.texture_set import TextureSet, WrittenMap
-from matc.limits import MAX_MIPMAP_PIXELS
 from matc.system.atomic import atomic_path, write_error
 
 ENGINE = "numpy"
@@ -230,7 +229,7 @@ def map_encoding(path: str, role: str, settings: BakeSettings, height: bool = Fa
         elif kind == "exr":
             pixel_type = "float"
     return choose_encoding(kind, role, bits=bits, pixel_type=pixel_type, compression=settings.compression,
-                           mipmap=settings.mipmap, size=(settings.width, settings.height))
+                           mipmap=settings.mipmap)
 
 
 def _open(stack: contextlib.ExitStack, path: str, sink, settings: BakeSettings, follow_links: bool = True):
@@ -344,19 +343,9 @@ def _heights(plan: SetPlan) -> list:
 
 def check_paths(paths: dict, roles: dict, settings: BakeSettings) -> None:
     """E901 for a map whose file's extension matc does not write, or whose
-    pixel options make no sense for it (``roles``: map -> role); and for a
-    material whose mip-mapped maps are together above MAX_MIPMAP_PIXELS: each
-    is held whole until the set is complete (choose_encoding limits one)."""
-    mipmapped: dict = {}
-    for (material, name), path in paths.items():
-        if map_encoding(path, roles.get(name, "color"), settings).mipmap:
-            mipmapped.setdefault(material, []).append(name)
-    for names in mipmapped.values():
-        if len(names) > 1 and len(names) * settings.width * settings.height > MAX_MIPMAP_PIXELS:
-            raise MatcError([diag("E901", f"{len(names)} mip-mapped maps ({', '.join(names)}) of "
-                                          f"{settings.width}x{settings.height} are each held whole until the set "
-                                          f"is complete: at most {MAX_MIPMAP_PIXELS} pixels in all (8192x8192); "
-                                          f"bake them one --map at a time, or without --mipmap")])
+    pixel options make no sense for it (``roles``: map -> role)."""
+    for (_, name), path in paths.items():
+        map_encoding(path, roles.get(name, "color"), settings)
 
 
 def refuse_gl(engine: str) -> None:

@@ -18,7 +18,6 @@ import numpy as np
 from matc import __version__
 from matc.diagnostics import MatcError, diag
 from matc.display import json_safe
-from matc.limits import MAX_MIPMAP_PIXELS
 from matc.srgb import srgb_encode
 from matc.system.atomic import write_error
 
@@ -33,7 +32,7 @@ BITS = {"png": (8, 16), "tiff": (8, 16), "exr": (), "tx": ()}
 PIXEL_TYPES = {"png": (), "tiff": ("float",), "exr": ("half", "float"), "tx": ("half", "float")}
 COMPRESSIONS = {"png": (), "tiff": ("zip", "none"), "exr": ("zip", "piz", "dwaa", "none"), "tx": ("zip", "none")}
 DEFAULT_PIXEL_TYPE = {"png": "uint8", "tiff": "uint16", "exr": "half", "tx": "half"}
-MIPMAPPED = ("exr", "tx")           # kinds make_texture writes; .tx always is
+MIPMAPPED = ("exr", "tx")           # kinds written tiled and mip-mapped (mip_writer); .tx always is
 
 #: Rec.709 / sRGB primaries and the D65 white point, as EXR's chromaticities
 #: (red x, y, green x, y, blue x, y, white x, y).
@@ -52,7 +51,7 @@ class Encoding:
     role: str                       # "color" or "data" (ROLES)
     pixel_type: str                 # OpenImageIO's name: "uint8", "uint16", "half", "float"
     compression: Optional[str]      # None where the format has no choice (PNG)
-    mipmap: bool = False            # tiled and mip-mapped (OpenImageIO's make_texture)
+    mipmap: bool = False            # tiled and mip-mapped (matc.runtime.mip_writer)
 
     @property
     def integer(self) -> bool:
@@ -97,13 +96,10 @@ def _choice(what: str, value, allowed: tuple, kind: str) -> list:
 
 
 def choose_encoding(kind: str, role: str, *, bits: Optional[int] = None, pixel_type: Optional[str] = None,
-                    compression: Optional[str] = None, mipmap: bool = False,
-                    size: Optional[tuple] = None) -> Encoding:
+                    compression: Optional[str] = None, mipmap: bool = False) -> Encoding:
     """The encoding of a ``kind`` file holding a ``role`` map, from what was
     asked (None: the kind's default).  A request the kind cannot honour, or
-    two that contradict each other, is E901 (a usage error), never ignored;
-    so is a mip-mapped file of ``size`` (width, height) above
-    MAX_MIPMAP_PIXELS, which make_texture would need whole in memory."""
+    two that contradict each other, is E901 (a usage error), never ignored."""
     if role not in ROLES:
         raise ValueError(f"role must be one of {ROLES}, not {role!r}")
     bad = _choice("--bits", bits, BITS[kind], kind) + _choice("--pixel-type", pixel_type, PIXEL_TYPES[kind], kind)
@@ -113,11 +109,6 @@ def choose_encoding(kind: str, role: str, *, bits: Optional[int] = None, pixel_t
                    "the other a float pixel)")
     if mipmap and kind not in MIPMAPPED:
         bad.append(f"--mipmap does not apply to .{kind} files (it writes .exr or .tx)")
-    elif (mipmap or kind == "tx") and size is not None and size[0] * size[1] > MAX_MIPMAP_PIXELS:
-        asked = ".tx" if kind == "tx" else "--mipmap"
-        bad.append(f"{asked} at {size[0]}x{size[1]}: a mip-mapped texture is made whole in memory (about 30 "
-                   f"bytes a pixel), so it has at most {MAX_MIPMAP_PIXELS} pixels (8192x8192); a .exr or .tif "
-                   f"without --mipmap is written in bands at any size")
     if bad:
         raise MatcError([diag("E901", m) for m in bad])
     chosen = pixel_type or (f"uint{bits}" if bits else DEFAULT_PIXEL_TYPE[kind])
@@ -178,9 +169,8 @@ def image_spec(encoding: Encoding, channels: tuple, width: int, height: int, met
 
 class ImageWriter:
     """Scanlines into ``tmp`` (the temporary file); errors name ``path``, the
-    output.  A mip-mapped file is gathered in memory (make_texture needs the
-    whole image; choose_encoding refuses one above MAX_MIPMAP_PIXELS) and
-    made at close."""
+    output.  A mip-mapped file is written in bands too, its lower levels made
+    as the bands come (matc.runtime.mip_writer)."""
 
     def __init__(self, tmp: str, path: str, encoding: Encoding, channels: tuple, width: int, height: int,
                  meta: dict):
@@ -188,8 +178,8 @@ class ImageWriter:
         self.encoding, self.path, self.tmp = encoding, path, tmp
         self.spec = image_spec(encoding, channels, width, height, meta)
         if encoding.mipmap:
-            self.out = None
-            self.image = oiio.ImageBuf(self.spec)
+            from matc.runtime.mip_writer import MipWriter
+            self.out = MipWriter(tmp, path, self.spec, encoding.kind, encoding.pixel_type)
             return
         self.out = oiio.ImageOutput.create(tmp)
         if self.out is None or not self.out.open(tmp, self.spec):
@@ -198,31 +188,17 @@ class ImageWriter:
 
     def write(self, y0: int, y1: int, px: np.ndarray):
         values = to_file_values(px, self.encoding)
-        if self.out is None:
-            import OpenImageIO as oiio
-            roi = oiio.ROI(0, self.spec.width, y0, y1, 0, 1, 0, self.spec.nchannels)
-            if not self.image.set_pixels(roi, values):
-                raise write_error(self.path, f"cannot hold the pixels: {self.image.geterror().strip()}")
+        if self.encoding.mipmap:
+            self.out.write(y0, y1, values)
         elif not self.out.write_scanlines(y0, y1, 0, values):
             raise write_error(self.path, f"cannot write scanlines: {self.out.geterror().strip()}")
 
     def close(self):
-        if self.out is None:
-            self._make_texture()
+        if self.encoding.mipmap:
+            self.out.close()
         elif not self.out.close():
             raise write_error(self.path, f"cannot finish the image: {self.out.geterror().strip()}")
 
-    def _make_texture(self):
-        import OpenImageIO as oiio
-        config = oiio.ImageSpec(self.spec)
-        config.attribute("fileformatname", "openexr" if self.encoding.kind == "exr" else "tiff")
-        config.attribute("maketx:filtername", "box")        # each level the mean of the one above
-        if self.encoding.kind == "tx" and self.encoding.pixel_type == "half":
-            config.attribute("tiff:half", 1)                # OpenImageIO writes half TIFF as float otherwise
-        if not oiio.ImageBufAlgo.make_texture(oiio.MakeTxTexture, self.image, self.tmp, config):
-            raise write_error(self.path, f"cannot make the texture: {oiio.geterror().strip()}")
-
     def abandon(self):
         """Close without checking: the file is being discarded."""
-        if self.out is not None:
-            self.out.close()
+        self.out.abandon() if self.encoding.mipmap else self.out.close()
