@@ -281,3 +281,15 @@ def test_a_texture_is_made_in_bands_not_whole(tmp_path):
         assert rc == 0, last
     assert read(tmp_path / "2048.tx")[3] == 12
     assert peaks[2048] - peaks[16] < 40 << 20, peaks
+
+
+@pytest.mark.parametrize("name", ["x.tx", "x.exr"])
+def test_a_texture_whose_bake_fails_leaves_no_file(tmp_path, name):
+    s = BakeSettings(width=32, height=32, mipmap=True)
+
+    def bands():
+        yield 0, 8, bake_array(marble(), BakeSettings(width=32, height=8))
+        raise MatcError([])
+    with pytest.raises(MatcError):
+        bake_to_file(marble(), s, str(tmp_path / name), bands=("numpy", "numpy", bands()))
+    assert os.listdir(tmp_path) == []

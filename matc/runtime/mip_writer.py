@@ -22,7 +22,7 @@ import numpy as np
 from matc.system.atomic import write_error
 
 TILE = 64                           # maketx's tile size
-HELD_BYTES = 16 << 20               # a level of at most this many bytes waits in memory, not in a file
+HELD_BYTES = 4 << 20                # a level of at most this many bytes waits in memory, not in a file
 
 
 def level_sizes(width: int, height: int) -> list:
