@@ -293,3 +293,24 @@ def test_a_texture_whose_bake_fails_leaves_no_file(tmp_path, name):
     with pytest.raises(MatcError):
         bake_to_file(marble(), s, str(tmp_path / name), bands=("numpy", "numpy", bands()))
     assert os.listdir(tmp_path) == []
+
+
+@pytest.mark.parametrize("name", ["r.tx", "r.exr"])
+def test_openimageio_texture_system_reads_the_levels(tmp_path, name):
+    """A renderer's texture lookup (OpenImageIO's TextureSystem, as maketx's
+    consumers use it): a footprint of the whole image reads the 1 x 1 level,
+    the image's mean; a tiny one reads level 0."""
+    out = tmp_path / name
+    s = BakeSettings(width=64, height=64, format="float", mipmap=True)
+    bake_to_file(marble(), s, str(out))
+    top = bake_array(marble(), s)
+    ts = oiio.TextureSystem(shared=False)
+    try:
+        opt = oiio.TextureOpt()
+        opt.interpmode = oiio.InterpMode.Closest
+        blurry = ts.texture(str(out), opt, 0.5, 0.5, 1.0, 0, 0, 1.0, 3)
+        sharp = ts.texture(str(out), opt, 10.5 / 64, 20.5 / 64, 1e-4, 0, 0, 1e-4, 3)      # s across, t down
+    finally:
+        ts.close_all()
+    assert np.allclose(blurry, top.mean(axis=(0, 1)), atol=1e-4)
+    assert np.allclose(sharp, top[20, 10], atol=1e-4)
