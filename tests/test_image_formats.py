@@ -314,3 +314,13 @@ def test_openimageio_texture_system_reads_the_levels(tmp_path, name):
         ts.close_all()
     assert np.allclose(blurry, top.mean(axis=(0, 1)), atol=1e-4)
     assert np.allclose(sharp, top[20, 10], atol=1e-4)
+
+
+def test_a_set_of_textures_is_written_in_bands(tmp_path):
+    # a set's mip-mapped maps were held whole until the set was complete (refused above 8192² together)
+    r = run("bake", MARBLE, "--map", "color", "--map", "height", "-o", str(tmp_path / "{map}.tx"), "--size", "16")
+    assert r.exit_code == 0, r.output
+    for name in ("color", "height"):
+        spec, px, fmt, levels = read(tmp_path / f"{name}.tx")
+        assert (fmt, spec.tile_width, levels, spec.nchannels) == ("tiff", 64, 5, 3 if name == "color" else 1)
+    assert sorted(os.listdir(tmp_path)) == ["color.tx", "height.tx"]
