@@ -16,7 +16,9 @@ MAX_EXCERPT_CHARS = 160
 MAX_SHOWN_CHARS = 200
 #: Expression nesting the front end accepts (E109 beyond).
 MAX_NESTING = 100_000
-#: Texels one bitmap may declare (a VML bitmap node, a --bitmap image).
+#: Texels one bitmap may declare (a VML bitmap node; an image bound by --bitmap,
+#: a scene file or a bitmaps/ folder, checked from its header: 4 GiB of RGBA
+#: float at this size).
 MAX_BITMAP_TEXELS = 1 << 28
 #: Texels of an image environment (--environment image:FILE): it is held
 #: whole as float32 (384 MiB of RGB at 8192 x 4096), whatever its file's size.
@@ -32,12 +34,6 @@ MAX_SAMPLES = 1024
 #: measured, a band of this many points of the stdlib marble peaks at about
 #: 120 MB with two threads (2^20 points: 454 MB).
 MAX_ROW_SAMPLES = 1 << 18
-#: Pixels of a mip-mapped bake (--mipmap, .tx): OpenImageIO's make_texture
-#: takes the whole image, and holds about 30 bytes a pixel making the levels
-#: (measured: level 0 as the file's pixels, a float copy, the levels), 1.9 GiB
-#: at this size; a 16384² map would take 7.5 GiB.  Read back from a file it
-#: takes the same (make_texture reads the file whole).
-MAX_MIPMAP_PIXELS = 8192 * 8192
 #: Side of a preview, which holds its whole image (float64 RGB, 24 bytes a
 #: pixel: 400 MB at this size).
 MAX_PREVIEW_SIZE = 4096
