@@ -89,3 +89,25 @@ def matc(*args, input: Optional[bytes | str] = None, cwd=None, env: Optional[Map
     if text:
         return Result(argv, status, stdout.decode("utf-8", "replace"), stderr.decode("utf-8", "replace"))
     return Result(argv, status, stdout, stderr)
+
+
+def process(*args, input: Optional[bytes | str] = None, cwd=None, env: Optional[Mapping[str, str]] = None,
+            program=(sys.executable, "-m", "matc"), timeout: float = 120, text: bool = False):
+    """One real ``python -m matc ARGS`` process (or ``program``), for what only
+    a process shows: the same arguments as :func:`matc` (standard input
+    is /dev/null when ``input`` is None), and ``subprocess.run``'s result.  It imports this checkout's matc, runs in
+    ``cwd`` (the repository when None) and never inherits MATC_DEBUG."""
+    import subprocess
+    full_env = {k: v for k, v in os.environ.items() if k != "MATC_DEBUG"}
+    full_env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), full_env.get("PYTHONPATH")) if p)
+    full_env.update(env or {})
+    if isinstance(input, str):
+        input = input.encode("utf-8")
+    stdin = {"stdin": subprocess.DEVNULL} if input is None else {"input": input}
+    argv = [os.fspath(a) if isinstance(a, os.PathLike) else str(a) for a in args]
+    r = subprocess.run([*program, *argv], capture_output=True, cwd=cwd or ROOT, env=full_env,
+                       timeout=timeout, **stdin)
+    assert b"Traceback (most recent call last)" not in r.stdout + r.stderr, r.stderr.decode(errors="replace")
+    if text:
+        r.stdout, r.stderr = r.stdout.decode("utf-8", "replace"), r.stderr.decode("utf-8", "replace")
+    return r

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 
+import cli_support
 from cli_support import matc
 from matc.diagnostics import CODES
 
@@ -52,12 +53,7 @@ material broken {
 
 def matc_process(*args, program=(sys.executable, "-m", "matc"), env_extra=None, timeout=120):
     """A real ``python -m matc`` (or ``program``) process, for what only a process shows."""
-    env = {k: v for k, v in os.environ.items() if k != "MATC_DEBUG"}
-    env.update(env_extra or {})
-    r = subprocess.run([*program, *map(str, args)], capture_output=True, cwd=ROOT, env=env, timeout=timeout,
-                       stdin=subprocess.DEVNULL)
-    assert b"Traceback (most recent call last)" not in r.stdout + r.stderr, r.stderr.decode(errors="replace")
-    return r
+    return cli_support.process(*args, program=program, env=env_extra, timeout=timeout)
 
 
 def err(r) -> str:

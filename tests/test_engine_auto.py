@@ -59,6 +59,7 @@ def read(path):
 # --------------------------------------------------------------------------- choosing
 
 
+@pytest.mark.gl
 def test_auto_takes_gl_where_there_is_a_driver():
     gl_or_skip()
     assert resolve_engine(BakeSettings(engine="auto")) == ("gl", [])
@@ -80,6 +81,7 @@ def test_auto_bakes_float64_with_numpy():
     assert any("float32" in p for p in passed) or "gl" not in engines.installed()
 
 
+@pytest.mark.gl
 def test_auto_never_uses_a_context_of_another_thread():
     gl_or_skip()
     got = []
@@ -91,6 +93,7 @@ def test_auto_never_uses_a_context_of_another_thread():
 
 @pytest.mark.parametrize("samples", [1, 4])
 @pytest.mark.parametrize("output", ["color", "displacement"])
+@pytest.mark.gl
 def test_gl_and_numpy_bake_the_same_bits_in_any_bands(samples, output):
     gl_or_skip()
     m = material()
@@ -101,6 +104,7 @@ def test_gl_and_numpy_bake_the_same_bits_in_any_bands(samples, output):
         assert np.array_equal(bits(got), bits(want)), (samples, output, band_points)
 
 
+@pytest.mark.gl
 def test_gl_compute_bands_match_one_dispatch_over_the_whole_plane():
     gl_or_skip()
     from matc.runtime.gl_engine import bake_image_gl
@@ -113,6 +117,7 @@ def test_gl_compute_bands_match_one_dispatch_over_the_whole_plane():
 # --------------------------------------------------------------------------- the driver's limits
 
 
+@pytest.mark.gl
 def test_gl_bakes_past_the_texture_size_limit_as_numpy_does():
     """A bake wider (or taller) than GL_MAX_TEXTURE_SIZE: the driver makes no
     such image and says so only through glGetError; the engine bakes it in
@@ -129,6 +134,7 @@ def test_gl_bakes_past_the_texture_size_limit_as_numpy_does():
 
 
 @pytest.mark.parametrize("samples", [1, 4])
+@pytest.mark.gl
 def test_gl_splits_its_work_to_any_limits(monkeypatch, samples):
     """Images, work group counts and storage buffers far smaller than GL's
     minimums: tiles across and down, chunks of points; the same bits."""
@@ -143,6 +149,7 @@ def test_gl_splits_its_work_to_any_limits(monkeypatch, samples):
     assert np.array_equal(bits(got), bits(bake_array(m, s)))
 
 
+@pytest.mark.gl
 def test_a_gl_error_is_an_error_not_garbage(monkeypatch):
     """A driver that refuses what its limits promised (here: limits believed
     too large) raises E901 naming the GL error; nothing is baked from it."""
@@ -164,6 +171,7 @@ material pictured {
 """
 
 
+@pytest.mark.gl
 def test_a_bitmap_past_the_texture_size_limit_bakes_with_numpy_and_says_so(tmp_path, monkeypatch):
     gl_or_skip()
     from matc.runtime import gl_engine
@@ -191,6 +199,7 @@ def test_a_bitmap_past_the_texture_size_limit_bakes_with_numpy_and_says_so(tmp_p
     assert r.exit_code == 0 and "matc bake: gl: the bitmap of node 3 is 20x3" in r.output, r.output
 
 
+@pytest.mark.gl
 def test_stdlib_bakes_with_auto_as_with_numpy():
     gl_or_skip()
     for path in STDLIB:
@@ -263,6 +272,7 @@ def test_help_and_the_unknown_engine_error_list_the_installed_engines(tmp_path):
     assert not (tmp_path / "o.exr").exists()
 
 
+@pytest.mark.gl
 def test_cli_default_is_auto_and_gl_float64_is_a_usage_error(tmp_path):
     out = tmp_path / "o.exr"
     r = run("bake", str(MARBLE), "-o", str(out), "--size", "8", "--precision", "float64")
@@ -371,6 +381,7 @@ def test_stdlib_bakes_are_bit_for_bit_those_of_the_textbook_perlin(monkeypatch):
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="no fork here")
+@pytest.mark.gl
 def test_a_forked_child_does_not_use_the_parents_context(tmp_path):
     """llvmpipe's threads do not survive fork: a child that dispatched on the
     inherited context would wait for ever (the fuzzer's workers are forked)."""
@@ -388,6 +399,7 @@ def test_a_forked_child_does_not_use_the_parents_context(tmp_path):
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="no fork here")
+@pytest.mark.gl
 def test_gl_asked_for_in_a_forked_child_refuses_the_inherited_context(tmp_path):
     gl_or_skip()
     import multiprocessing

@@ -165,6 +165,7 @@ CONTEXTS = {
 
 @pytest.mark.parametrize("ctxname", sorted(CONTEXTS))
 @pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
+@pytest.mark.gl
 def test_stdlib_on_gl_matches_evaluator(path, ctxname, images):
     require_gl()
     from matc.runtime.gl_engine import bake_image_gl, evaluate_gl
@@ -198,6 +199,7 @@ def _extreme_points(n_extra: int = 0, seed: int = 3):
 
 
 @pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
+@pytest.mark.gl
 def test_stdlib_on_gl_matches_evaluator_at_extremes(path, images):
     require_gl()
     from matc.runtime.gl_engine import evaluate_gl
@@ -212,6 +214,7 @@ def test_stdlib_on_gl_matches_evaluator_at_extremes(path, images):
 
 
 @pytest.mark.parametrize("name", sorted(_golden_programs()))
+@pytest.mark.gl
 def test_golden_programs_on_gl(name, images):
     require_gl()
     from matc.runtime.gl_engine import evaluate_gl
@@ -228,6 +231,7 @@ def test_golden_programs_on_gl(name, images):
         assert_close(got, ref, f"{name}: {m.name} {label} {side}")
 
 
+@pytest.mark.gl
 def test_environment_image_and_irradiance(images, tmp_path):
     require_gl()
     from matc.runtime.gl_engine import evaluate_gl
@@ -347,6 +351,7 @@ def check_random_graph(m: Material, seed: int):
 
 @given(_graphs(), st.integers(0, 2 ** 16))
 @settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
+@pytest.mark.gl
 def test_random_graphs_on_gl_match_evaluator(m, seed):
     require_gl()
     check_random_graph(m, seed)
@@ -357,6 +362,7 @@ def test_random_graphs_on_gl_match_evaluator(m, seed):
 
 @pytest.mark.parametrize("path", [p for p in STDLIB if p.stem in ("marble", "wood", "glass")],
                          ids=lambda p: p.stem)
+@pytest.mark.gl
 def test_bake_engine_gl_matches_numpy(path):
     require_gl()
     from matc.runtime.bake import BakeSettings, bake_array
@@ -391,6 +397,7 @@ material carry {
 """
 
 
+@pytest.mark.gl
 def test_non_finite_classes_where_glsl_keeps_them(tmp_path, images):
     """What matc's own NaN handling guarantees on llvmpipe: NaN and +-inf in
     the inputs come out of ramps, clamps, noise, textures, division and
@@ -416,6 +423,7 @@ def test_non_finite_classes_where_glsl_keeps_them(tmp_path, images):
             assert (~np.isfinite(ref)).any() or label == "particles"
 
 
+@pytest.mark.gl
 def test_cli_bake_engine_gl(tmp_path):
     require_gl()
     import subprocess
@@ -451,6 +459,7 @@ def _vertex_shader(version: str, inputs) -> str:
 
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("name", ["marble", "glass", "toon"])
+@pytest.mark.gl
 def test_fragment_form_draws_the_evaluator_values(name, version):
     require_gl()
     from matc.runtime.gl_engine import _records, gl_context
@@ -498,6 +507,7 @@ def test_fragment_form_draws_the_evaluator_values(name, version):
 # --------------------------------------------------------------------------- noise, directly
 
 @pytest.mark.parametrize("kind", [0, 1, 2, 3])
+@pytest.mark.gl
 def test_noise_matches_noise_module_everywhere(kind):
     """The four noise types against matc.runtime.noise in float32, at coordinates of
     every sign and magnitude (the lattice wraps, the cell index of negative

@@ -43,6 +43,7 @@ def test_the_core_pages_exist():
         assert (MAN / name).is_file(), name
 
 
+@pytest.mark.groff
 @pytest.mark.skipif(shutil.which("groff") is None, reason="groff is not installed")
 @pytest.mark.parametrize("page", PAGES, ids=[p.name for p in PAGES])
 def test_renders_without_warnings(page):

@@ -73,6 +73,7 @@ def _stage(repo: Path, files: dict[str, str]):
     _git("add", *files, cwd=repo)
 
 
+@pytest.mark.network
 def test_hooks_fail_on_findings_and_reformat(scratch, pre_commit_home):
     _stage(scratch, {"bad.mat": BAD, "ugly.mat": UGLY, "notes.txt": "material x {\n"})
     status, out = try_repo(scratch, pre_commit_home, "--all-files")
@@ -86,6 +87,7 @@ def test_hooks_fail_on_findings_and_reformat(scratch, pre_commit_home):
     assert (scratch / "bad.mat").read_text() == BAD
 
 
+@pytest.mark.network
 def test_hooks_pass_on_clean_files(scratch, pre_commit_home):
     _stage(scratch, {"good.mat": GOOD})
     status, out = try_repo(scratch, pre_commit_home, "--all-files")
@@ -93,6 +95,7 @@ def test_hooks_pass_on_clean_files(scratch, pre_commit_home):
     assert out.count("Passed") == 2, out
 
 
+@pytest.mark.network
 def test_one_hook_by_id(scratch, pre_commit_home):
     _stage(scratch, {"ugly.mat": UGLY})
     status, out = try_repo(scratch, pre_commit_home, "matc-lint", "--all-files")

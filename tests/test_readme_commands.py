@@ -22,7 +22,7 @@ def test_the_readme_opens_with_two_one_line_commands():
 def test_ci_runs_the_second_command_as_written():
     run = (ROOT / ".ci" / "run").read_text().splitlines()
     assert COMMANDS[1] in run
-    assert COMMANDS[1].endswith("&& bash .ci/test && . .venv/bin/activate && python -m pytest -p no:cacheprovider")
+    assert COMMANDS[1].endswith("&& bash .ci/test && . .venv/bin/activate && python -m pytest -p no:cacheprovider -n auto --dist worksteal")
     test = (ROOT / ".ci" / "test").read_text()
     for step in ("python3 -m venv", "pip install", "-e '.[test,", "npm install --prefix .ci",
                  "@microsoft/sarif-multitool@", "ruff check", "matc fmt --check stdlib_materials"):

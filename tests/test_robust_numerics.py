@@ -109,6 +109,7 @@ def test_glsl_of_o0_writes_the_folded_constant(name):
 
 
 @pytest.mark.parametrize("name", ["overflow", "rounding", "under"])
+@pytest.mark.gl
 def test_issue_cases_on_gl(name):
     require_gl()
     _same_at_o0_and_optimised(_issue_case(name), values=(0.0, 1.0, -0.0), glsl=True)
@@ -193,6 +194,7 @@ def _gl_equals_evaluator(m, pts):
     assert bad.size == 0, [(pts["layer:k"][i], pts["layer:j"][i], got[i, 0], ref[i, 0]) for i, _ in bad[:8]]
 
 
+@pytest.mark.gl
 def test_gl_division_is_ieee_for_every_pair():
     require_gl()
     k = [x for x in DIVISION_VALUES for _ in DIVISION_VALUES]
@@ -204,6 +206,7 @@ def test_gl_division_is_ieee_for_every_pair():
 
 @pytest.mark.parametrize("side", ["dividend", "divisor"])
 @pytest.mark.parametrize("c", [0.0, -0.0, INF, -INF, NAN, 1e-45, 2.0])
+@pytest.mark.gl
 def test_gl_division_by_and_of_constants(side, c):
     require_gl()
     m = _division(a_const=c) if side == "dividend" else _division(b_const=c)
@@ -212,6 +215,7 @@ def test_gl_division_by_and_of_constants(side, c):
                              "layer:k": vals, "layer:j": vals})
 
 
+@pytest.mark.gl
 def test_bake_engine_gl_divides_like_the_evaluator(tmp_path):
     require_gl()
     import OpenImageIO as oiio
@@ -271,6 +275,7 @@ def test_ramps_with_an_infinite_start_are_defined_for_api_callers():
 
 
 @pytest.mark.parametrize("rtype", [RampType.LINEAR, RampType.SMOOTH, RampType.SQUARE])
+@pytest.mark.gl
 def test_ramps_with_non_finite_values_on_gl(rtype):
     require_gl()
     from matc.runtime.gl_engine import evaluate_gl

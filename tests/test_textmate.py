@@ -18,7 +18,7 @@ GRAMMAR = ROOT / "editors" / "vscode" / "syntaxes" / "matc.tmLanguage.json"
 MODULES = ROOT / "editors" / "node" / "node_modules"
 NODE = shutil.which("node")
 
-pytestmark = pytest.mark.skipif(NODE is None, reason="Node.js is not installed")
+pytestmark = [pytest.mark.node, pytest.mark.skipif(NODE is None, reason="Node.js is not installed")]
 
 
 def tokenise(docs: dict) -> dict:

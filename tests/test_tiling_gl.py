@@ -17,6 +17,7 @@ from matc.runtime.evaluate import evaluate
 from matc.semantics.noise import Tiling
 
 STDLIB = Path(__file__).resolve().parent.parent / "stdlib_materials"
+pytestmark = pytest.mark.gl
 
 
 @pytest.mark.parametrize("kind", [0, 1, 2, 3])

@@ -32,11 +32,13 @@ def test_manifest_points_at_what_is_there():
         ["matc", "lsp"]
 
 
+@pytest.mark.node
 @pytest.mark.skipif(NODE is None, reason="Node.js is not installed")
 def test_client_is_valid_javascript():
     subprocess.run([NODE, "--check", str(EXT / "extension.js")], check=True, timeout=60)
 
 
+@pytest.mark.node
 @pytest.mark.skipif(NODE is None, reason="Node.js is not installed")
 def test_vsce_packages_a_vsix(tmp_path):
     if not VSCE.exists() or not (EXT / "node_modules" / "vscode-languageclient").is_dir():
