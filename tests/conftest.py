@@ -5,6 +5,7 @@ folder of its own: a worker inherits the environment of the process that
 started it, and two workers sharing one cache would see each other's runs."""
 import os
 import shutil
+import signal
 import tempfile
 
 import pytest
@@ -20,6 +21,15 @@ if os.environ.get("MATC_CACHE_DIR", _CACHE) == os.environ.get("MATC_TEST_CACHE_D
 
 def pytest_sessionfinish(session, exitstatus):
     shutil.rmtree(_CACHE, ignore_errors=True)
+
+# A background job of a non-interactive shell (`nohup pytest ... &`) starts
+# with SIGINT (and, under nohup, SIGHUP) ignored, and a process a test starts
+# inherits that, so the tests that interrupt a run would see it ignore the
+# signal.  Handlers, unlike SIG_IGN, are not inherited: Ctrl-C stops pytest
+# again, a hang-up still does not, and children start with the defaults.
+for _name, _handler in (("SIGINT", signal.default_int_handler), ("SIGHUP", lambda signum, frame: None)):
+    if hasattr(signal, _name) and signal.getsignal(getattr(signal, _name)) == signal.SIG_IGN:
+        signal.signal(getattr(signal, _name), _handler)
 
 
 @pytest.fixture
