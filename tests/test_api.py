@@ -30,6 +30,7 @@ def cli(*args, cwd=None, stdin=None):
 # --------------------------------------------------------------------------- the README
 
 
+@pytest.mark.slow
 def test_the_readme_example_runs():
     text = (ROOT / "README.md").read_text("utf-8")
     block = re.search(r"## The library API.*?```python\n(.*?)```", text, re.S)
@@ -43,6 +44,7 @@ def test_the_readme_example_runs():
 # --------------------------------------------------------------------------- cheap to import
 
 
+@pytest.mark.slow
 def test_import_matc_and_the_api_load_neither_numpy_nor_openimageio():
     code = ("import sys, matc\n"
             "for name in ('compile', 'lint', 'fmt', 'import_', 'bake_texture', 'render_preview', 'bench',\n"

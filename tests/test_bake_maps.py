@@ -271,6 +271,7 @@ def cli(*args, cwd):
                           text=True, timeout=300)
 
 
+@pytest.mark.slow
 def test_cli_writes_the_set_and_reports_json(tmp_path):
     (tmp_path / "m.mat").write_text(NOISY)
     r = cli("m.mat", "--map", "albedo", "--map", "normal", "--map", "height", "--map", "color",
@@ -292,6 +293,7 @@ def test_cli_writes_the_set_and_reports_json(tmp_path):
     (["--map", "albedo", "-o", "nowhere/{map}.png"], 2, "does not exist"),
     (["--map", "albedo", "--label", "color", "-o", "{map}.png"], 2, "--label"),
 ])
+@pytest.mark.slow
 def test_cli_bad_input(tmp_path, args, status, words):
     (tmp_path / "flat.mat").write_text("material flat { output color(front: rgb(1, 0, 0)) }\n")
     r = cli("flat.mat", "--size", "4", *args, cwd=tmp_path)
@@ -300,6 +302,7 @@ def test_cli_bad_input(tmp_path, args, status, words):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["flat.mat"]
 
 
+@pytest.mark.slow
 def test_old_format_spelling_is_still_the_pixel_type(tmp_path):
     (tmp_path / "flat.mat").write_text("material flat { output color(front: rgb(1, 0, 0)) }\n")
     r = cli("flat.mat", "--size", "4", "--format", "float", "-o", "x.exr", cwd=tmp_path)

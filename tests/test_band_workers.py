@@ -49,6 +49,7 @@ def pool(monkeypatch):
     workers.discard()
 
 
+@pytest.mark.slow
 def test_a_bake_through_workers_is_bit_identical_to_one_in_process(material, pool, monkeypatch):
     s = BakeSettings(width=1024, height=1024)           # workers.MIN_POINTS
     assert s.width * s.height >= workers.MIN_POINTS
@@ -61,6 +62,7 @@ def test_a_bake_through_workers_is_bit_identical_to_one_in_process(material, poo
 
 
 @pytest.mark.parametrize("dying", [(0,), (0, 1)])
+@pytest.mark.slow
 def test_a_worker_that_dies_has_its_bands_baked_elsewhere(material, pool, dying):
     s = BakeSettings(width=256, height=256)
     band = functools.partial(numpy_engine, material, s, BakeContext())
@@ -84,6 +86,7 @@ def test_a_worker_that_dies_has_its_bands_baked_elsewhere(material, pool, dying)
         assert local, "with every worker dead, this process bakes the rest"
 
 
+@pytest.mark.slow
 def test_a_workers_error_is_raised_here_with_its_diagnostics(pool, tmp_path):
     missing = [str(tmp_path / f"missing-{i}.png") for i in range(4)]
 
@@ -103,6 +106,7 @@ def test_matc_error_survives_pickling():
     assert back.diagnostics == err.diagnostics and str(back) == str(err)
 
 
+@pytest.mark.slow
 def test_small_bakes_start_no_workers(tmp_path):
     code = textwrap.dedent(f"""
         import sys; sys.path.insert(0, {str(ROOT)!r})
@@ -118,6 +122,7 @@ def test_small_bakes_start_no_workers(tmp_path):
     assert run.stdout.split() == ["True"]
 
 
+@pytest.mark.slow
 def test_a_script_without_a_main_guard_is_not_run_again(tmp_path):
     log = tmp_path / "runs.log"
     script = tmp_path / "bake_it.py"
@@ -169,6 +174,7 @@ def _band_workers_marked(mark: str) -> list[int]:
 
 @LINUX_PROC
 @pytest.mark.parametrize("name", ["SIGTERM", "SIGINT"])
+@pytest.mark.slow
 def test_a_signal_to_a_bake_on_workers_leaves_no_worker_behind(tmp_path, name):
     signum = getattr(signal, name)
     mark = f"matc-test-{uuid.uuid4().hex}"
@@ -210,6 +216,7 @@ def test_how_many_workers_the_environment_asks_for(monkeypatch):
     assert workers.worth_it(1 << 24, 1024) == (cpus > 1) and not workers.worth_it(workers.MIN_POINTS - 1, 1024)
 
 
+@pytest.mark.slow
 def test_two_threads_baking_at_once_share_the_workers_without_mixing_bands(material, pool):
     import threading
     s = BakeSettings(width=1024, height=1024)
@@ -238,6 +245,7 @@ def test_a_builds_target_processes_start_no_band_workers(monkeypatch):
     assert os.environ["MATC_BAKE_PROCESSES"] == "1" and workers.process_count() == 1
 
 
+@pytest.mark.slow
 def test_a_texture_set_through_workers_is_bit_identical_to_one_in_process(pool, monkeypatch):
     import matc
     source = matc.Source(MATERIAL.read_text(), str(MATERIAL))

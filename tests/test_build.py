@@ -49,6 +49,7 @@ def _made(res) -> list:
     return sorted(m.out for m in res.made if m.status == 0)
 
 
+@pytest.mark.slow
 def test_first_build_makes_every_target_and_records_what_it_read(tmp_path):
     lib = _library(tmp_path)
     res = build(str(lib / "matc.toml"), jobs=2)
@@ -70,6 +71,7 @@ def test_a_built_file_is_what_matc_bake_writes(tmp_path):
     assert (lib / "baked.exr").read_bytes() == (lib / "out/uses/uses_color_8x4.exr").read_bytes()
 
 
+@pytest.mark.slow
 def test_nothing_changed_remakes_nothing(tmp_path):
     lib = _library(tmp_path)
     build(str(lib / "matc.toml"), jobs=2)
@@ -79,6 +81,7 @@ def test_nothing_changed_remakes_nothing(tmp_path):
     assert _outputs(lib) == before
 
 
+@pytest.mark.slow
 def test_editing_an_imported_file_remakes_exactly_its_dependents(tmp_path):
     lib = _library(tmp_path)
     build(str(lib / "matc.toml"), jobs=2)
@@ -91,6 +94,7 @@ def test_editing_an_imported_file_remakes_exactly_its_dependents(tmp_path):
     assert len(_made(res)) == 4 and all("/uses/" in m for m in _made(res))
 
 
+@pytest.mark.slow
 def test_deleting_an_imported_file_remakes_and_fails_its_dependents_only(tmp_path):
     lib = _library(tmp_path)
     build(str(lib / "matc.toml"), jobs=2)
@@ -130,6 +134,7 @@ def test_how_an_import_resolves_is_part_of_what_is_up_to_date(tmp_path, monkeypa
         "where its imports are found changed (import-path, MATC_PATH, approx-error)"]
 
 
+@pytest.mark.slow
 def test_settings_and_force_remake(tmp_path):
     lib = _library(tmp_path)
     build(str(lib / "matc.toml"), jobs=2)
@@ -140,6 +145,7 @@ def test_settings_and_force_remake(tmp_path):
     assert len(build(str(lib / "matc.toml"), force=True, jobs=2).made) == 8
 
 
+@pytest.mark.slow
 def test_a_deleted_output_is_remade(tmp_path):
     lib = _library(tmp_path)
     build(str(lib / "matc.toml"), jobs=2)
@@ -148,6 +154,7 @@ def test_a_deleted_output_is_remade(tmp_path):
     assert _made(res) == ["out/alone/alone_color_8x4.png"]
 
 
+@pytest.mark.slow
 def test_a_failing_target_does_not_stop_the_others(tmp_path):
     lib = _library(tmp_path)
     (lib / "materials" / "broken.mat").write_text("material broken {\n    output color(front: nowhere)\n}\n")
@@ -249,6 +256,7 @@ def test_sources_are_named_as_the_manifest_names_them(tmp_path):
     assert r.returncode == 1 and "\nbroken.mat:2:" in "\n" + err and "./broken.mat" not in err, err
 
 
+@pytest.mark.slow
 def test_pyproject_tool_matc_build(tmp_path):
     lib = _library(tmp_path)
     text = (lib / "matc.toml").read_text().replace("[build]", "[tool.matc.build]").replace(
@@ -275,6 +283,7 @@ def test_dry_run_lists_and_makes_nothing(tmp_path):
     ("SIGHUP", False),
     ("SIGKILL", False),         # no clean-up in the build: its workers notice and end
 ])
+@pytest.mark.slow
 def test_a_signal_leaves_no_partial_file_a_consistent_record_and_no_process(tmp_path, signame, group):
     signum = getattr(signal, signame)
     lib = _library(tmp_path, MANIFEST.replace('sizes = ["16", "8x4"]', 'sizes = ["512", "384", "256"]')
@@ -323,6 +332,7 @@ def test_a_signal_leaves_no_partial_file_a_consistent_record_and_no_process(tmp_
 
 
 @pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="POSIX signals")
+@pytest.mark.slow
 def test_a_build_killed_outright_leaves_no_output_the_record_calls_fresh(tmp_path):
     """Build; edit a source; kill the next build once it replaced an output;
     revert the source: the next build remakes what the killed one replaced."""

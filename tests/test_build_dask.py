@@ -86,6 +86,7 @@ def _files(lib: Path) -> dict:
     return {str(p.relative_to(lib)): p.read_bytes() for p in sorted((lib / "out").rglob("*")) if p.is_file()}
 
 
+@pytest.mark.slow
 def test_a_distributed_build_is_byte_identical_to_a_local_one(tmp_path, cluster):
     names = [f"m{i}" for i in range(4)]
     local = _library(tmp_path / "local", names)
@@ -99,6 +100,7 @@ def test_a_distributed_build_is_byte_identical_to_a_local_one(tmp_path, cluster)
     assert _files(remote) == _files(local)          # the images and the record
 
 
+@pytest.mark.slow
 def test_killing_a_worker_mid_build_loses_nothing(tmp_path, cluster):
     names = [f"k{i}" for i in range(8)]
     lib = _library(tmp_path, names)
@@ -120,6 +122,7 @@ def test_killing_a_worker_mid_build_loses_nothing(tmp_path, cluster):
     assert len(rec["outputs"]) == 16
 
 
+@pytest.mark.slow
 def test_a_band_that_raises_on_a_worker_fails_its_target_only(tmp_path, cluster):
     lib = _library(tmp_path, ["fine", "explode", "also_fine"])
     shutil.copy(ROOT / "stdlib_materials" / "common.mat", lib / "materials" / "common.mat")
@@ -133,6 +136,7 @@ def test_a_band_that_raises_on_a_worker_fails_its_target_only(tmp_path, cluster)
     assert not any("explode" in k for k in rec["outputs"])
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_is_a_clear_error(tmp_path):
     lib = _library(tmp_path, ["a"])
     shutil.copy(ROOT / "stdlib_materials" / "common.mat", lib / "materials" / "common.mat")
@@ -162,6 +166,7 @@ def test_an_empty_scheduler_on_the_command_line_builds_nothing(tmp_path):
     assert not (lib / "out").exists()
 
 
+@pytest.mark.slow
 def test_no_worker_at_the_start_says_it_waits_and_gives_up(tmp_path):
     from cli_support import matc
     cluster = Cluster(tmp_path, workers=0)
@@ -179,6 +184,7 @@ def test_no_worker_at_the_start_says_it_waits_and_gives_up(tmp_path):
         cluster.close()
 
 
+@pytest.mark.slow
 def test_every_worker_killed_mid_build_gives_up_with_the_record_saved(tmp_path, cluster, capfd):
     lib = _library(tmp_path, [f"w{i}" for i in range(6)])
     shutil.copy(ROOT / "stdlib_materials" / "common.mat", lib / "materials" / "common.mat")

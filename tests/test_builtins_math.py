@@ -259,6 +259,7 @@ FUNCS = st.sampled_from(["sin", "cos", "pow", "sqrt"])
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(func=FUNCS, lo=st.floats(-12, 12), width=st.floats(1e-3, 20), p=st.floats(0.1, 4.5),
        target_exp=st.floats(2, 14), seed=st.integers(0, 2 ** 16))
+@pytest.mark.slow
 def test_lowered_ramps_stay_within_the_reported_error(func, lo, width, p, target_exp, seed):
     target = 2.0 ** -target_exp
     if func in ("pow", "sqrt"):
@@ -368,6 +369,7 @@ def test_the_configured_target_error_is_used(tmp_path):
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(func=st.sampled_from(["sin", "cos", "sqrt", "pow"]), lo=st.floats(-6, 6), width=st.floats(0.01, 12),
        target_exp=st.sampled_from([6, 10, 14]), grey=st.booleans())
+@pytest.mark.slow
 def test_compiled_materials_stay_within_the_noted_error(func, lo, width, target_exp, grey):
     if func in ("sqrt", "pow"):
         lo = abs(lo)
@@ -386,6 +388,7 @@ def test_compiled_materials_stay_within_the_noted_error(func, lo, width, target_
         assert np.max(np.abs(got[:, c] - exact(xs[:, c]))) <= errs[0]
 
 
+@pytest.mark.slow
 def test_ramps_past_the_fragment_limit_are_e209():
     ramps = len(approximate.fit_channel("sin", (), 0.0, 70.0, approximate.DEFAULT_APPROX_ERROR).chain)
     calls = ir.MAX_FRAGMENTS // (2 * ramps - 1) + 1        # each: its ramps and the blenders adding them

@@ -176,6 +176,7 @@ def test_exit_0_1_2(broken):
         assert "Error" in err(r) or "error" in err(r)
 
 
+@pytest.mark.slow
 def test_the_program_exits_0_1_2(broken):
     """The statuses as a shell sees them, from a real process."""
     assert [matc_process(*args).returncode for args in (["compile", GRAY], ["compile", broken], ["compile"])] \
@@ -297,6 +298,7 @@ def test_garbage_gets_a_reason_not_a_traceback(tmp_path, cmd, name, data):
 
 # --------------------------------------------------------------------------- determinism
 
+@pytest.mark.slow
 def test_output_is_identical_across_hash_seeds(warned):
     # One process a seed (the seed is fixed when the interpreter starts), four runs in it.
     files = [str(p) for p in sorted(STDLIB.glob("*.mat"))]
@@ -508,6 +510,7 @@ def _long_sum(n: int) -> bytes:
 @pytest.mark.parametrize("name, source", [("parens", _deep_parens(10_000)), ("sum", _long_sum(10_000))],
                          ids=["10000-parens", "10000-term-sum"])
 @pytest.mark.parametrize("cmd", ["compile", "lint"])
+@pytest.mark.slow
 def test_deep_input_compiles_or_is_refused_clearly(tmp_path, cmd, name, source):
     p = tmp_path / f"{name}.mat"
     p.write_bytes(source)

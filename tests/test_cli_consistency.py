@@ -100,6 +100,7 @@ def test_rewrite_renamed_is_exact_and_stops_at_double_dash():
     (["--label", "displacement", "--output", "{out}"], ["--output", "displacement", "--out", "{out}"]),
     (["--pixel-type", "float", "-o", "{out}"], ["--format", "float", "-o", "{out}"]),
 ])
+@pytest.mark.slow
 def test_bake_takes_the_old_names_with_a_warning(tmp_path, new, old):
     src = tmp_path / "red.mat"
     src.write_text(RED)
@@ -122,6 +123,7 @@ def test_the_warning_names_the_new_option(tmp_path):
         "matc bake: warning: --output is deprecated; use --label (-o/--output is the file to write)"]
 
 
+@pytest.mark.slow
 def test_preview_takes_output_as_the_file_and_wxh(tmp_path):
     import OpenImageIO as oiio
     src = tmp_path / "red.mat"
@@ -149,6 +151,7 @@ def test_a_wide_preview_is_the_square_one_with_more_backdrop():
     assert np.array_equal(render(material, PreviewSettings(size=16, height=16, samples=1)), square)
 
 
+@pytest.mark.slow
 def test_bench_format_json_and_the_old_json_flag(tmp_path):
     src = tmp_path / "red.mat"
     src.write_text(RED)
@@ -185,6 +188,7 @@ SPELLINGS = ["m.mat", "./m.mat", "sub/../m.mat", "{abs}/m.mat", "{abs}/sub/../m.
     ["compile", "-t", "glsl", "--glsl-form", "fragment"], ["compile", "-t", "glsl", "--glsl-form", "compute"],
     ["import"],
 ], ids=lambda a: " ".join(a[1:]) or a[0])
+@pytest.mark.slow
 def test_output_bytes_do_not_depend_on_how_the_path_was_spelled(tmp_path, args):
     (tmp_path / "sub").mkdir()
     (tmp_path / "m.mat").write_bytes(MARBLE.read_bytes())
@@ -201,6 +205,7 @@ def test_output_bytes_do_not_depend_on_how_the_path_was_spelled(tmp_path, args):
     assert len(outs) == 1
 
 
+@pytest.mark.slow
 def test_glsl_interface_does_not_depend_on_the_path(tmp_path):
     (tmp_path / "sub").mkdir()
     (tmp_path / "m.mat").write_bytes(MARBLE.read_bytes())

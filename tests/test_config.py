@@ -227,6 +227,7 @@ def test_a_type_error_in_the_configuration_exits_2_without_a_traceback(tmp_path)
     assert not (tmp_path / "out.bin").exists()
 
 
+@pytest.mark.slow
 def test_a_file_1100_directories_deep_finds_its_configuration(tmp_path):
     write(tmp_path / "matc.toml", 'ignore = ["W401"]\n')
     deep = tmp_path
@@ -256,6 +257,7 @@ def test_a_broken_configuration_exits_2_with_file_line_col(tmp_path):
     assert "[E902]" in r.stdout + r.stderr and "Traceback" not in r.stderr
 
 
+@pytest.mark.slow
 def test_selector_flags_are_checked(tmp_path):
     f = write(tmp_path / "a.mat", WARNED)
     r = cli("lint", "--select", "E104", f)
@@ -307,6 +309,7 @@ def test_every_entry_point_takes_the_files_configuration_whatever_the_directory(
     assert lint == source_lint == lsp == [] and bake == [] and output is not None and output == source_output
 
 
+@pytest.mark.slow
 def test_the_command_line_gives_the_same_result_from_any_directory(tmp_path):
     f = _project(tmp_path)
     runs = [(cli("lint", "--format", "json", f, cwd=cwd).stdout, cli("compile", "-t", "json", f, cwd=cwd).stdout)

@@ -220,6 +220,7 @@ def _repair(m: ir.Material) -> ir.Material:
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(materials(max_fragments=14).map(_repair))
+@pytest.mark.slow
 def test_random_graphs_round_trip(m):
     text, back = round_trip(m)
     assert same_graph(m, back), text
@@ -228,6 +229,7 @@ def test_random_graphs_round_trip(m):
 
 @settings(max_examples=60, deadline=None)
 @given(materials(max_fragments=10))
+@pytest.mark.slow
 def test_any_graph_decompiles_to_source_that_parses(m):
     d = decompile([m])
     loaded = load_source(d.text, "<decompiled>")

@@ -359,6 +359,7 @@ def test_fast_perlin_is_bit_for_bit_the_textbook_one(dtype):
         assert same_bits(noise.perlin(*args, dtype=dtype), _perlin_reference(*args, dtype=dtype))
 
 
+@pytest.mark.slow
 def test_stdlib_bakes_are_bit_for_bit_those_of_the_textbook_perlin(monkeypatch):
     paths = [p for p in STDLIB if "noise(" in p.read_text() or p.stem in ("marble", "wood")]
     fast = {}

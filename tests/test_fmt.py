@@ -140,6 +140,7 @@ _NO_COMMENTS = [p for p in PROGRAMS]
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.sampled_from(_NO_COMMENTS), st.randoms(use_true_random=False))
+@pytest.mark.slow
 def test_layout_of_the_input_does_not_matter(path, rnd):
     """Without comments and blank lines, any spacing of the same tokens formats the same."""
     toks = _tokens(path.read_text(encoding="utf-8"))
@@ -187,6 +188,7 @@ def test_cli_syntax_error_leaves_the_file(tmp_path):
 
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.sampled_from(PROGRAMS), st.randoms(use_true_random=False))
+@pytest.mark.slow
 def test_comments_anywhere_survive_and_formatting_is_idempotent(path, rnd):
     """Comments dropped into random gaps between tokens: all kept, the tree and
     the graph unchanged, and a second fmt changes nothing."""

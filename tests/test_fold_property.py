@@ -289,6 +289,7 @@ def _assert_nothing_left_to_do(out: Material):
 
 @SETTINGS
 @given(valid_materials())
+@pytest.mark.slow
 def test_pipeline_keeps_values_is_idempotent_and_complete(m):
     # one drawn graph, every property: drawing is most of the cost
     assert validate(m) == []
@@ -354,6 +355,7 @@ def test_every_matrix_candidate(matrix):
     _same_everywhere({1: Geometry("map_u", "map_v", "vertex"), 2: Matrix(matrix, 1), 9: Output("color", 2)})
 
 
+@pytest.mark.slow
 def test_shared_strategy_graphs_keep_their_values():
     # The suite-wide strategy draws graphs that mostly fail validation (random
     # missing links, NaN falloffs); the pipeline must leave those untouched and

@@ -62,6 +62,7 @@ def test_unused_import_is_a_warning(tmp_path):
     assert codes(diags) == ["W408"]
 
 
+@pytest.mark.slow
 def test_deep_nesting_does_not_recurse_out():
     from matc.system.deep import run_deep
     src = "material m { output color(" + "(" * 10000 + "view()" + ")" * 10000 + " + " + \

@@ -28,6 +28,7 @@ fuzz_all = _fuzz_all()
 
 @pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="the fuzzer's worker needs fork")
 @pytest.mark.parametrize("reader", fuzz_all.READERS)
+@pytest.mark.slow
 def test_short_fuzz_profile_breaks_no_promise(reader, tmp_path):
     tally = fuzz_all.fuzz((reader,), count=CASES_PER_READER, seed=SEED, timeout=20.0, memory_gib=4.0,
                           failures_dir=tmp_path / "failures")

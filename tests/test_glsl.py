@@ -264,6 +264,7 @@ def _forms(version):
 
 
 @pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.slow
 def test_glslang_accepts_every_form(version):
     for form in _forms(version):
         _check(_everything(), version, form)

@@ -81,6 +81,7 @@ def _validate(program: Program, version: str):
 
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
+@pytest.mark.slow
 def test_stdlib_passes_glslang(path, version):
     _validate(_stdlib(path), version)
 
@@ -352,6 +353,7 @@ def check_random_graph(m: Material, seed: int):
 @given(_graphs(), st.integers(0, 2 ** 16))
 @settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
 @pytest.mark.gl
+@pytest.mark.slow
 def test_random_graphs_on_gl_match_evaluator(m, seed):
     require_gl()
     check_random_graph(m, seed)
@@ -424,6 +426,7 @@ def test_non_finite_classes_where_glsl_keeps_them(tmp_path, images):
 
 
 @pytest.mark.gl
+@pytest.mark.slow
 def test_cli_bake_engine_gl(tmp_path):
     require_gl()
     import subprocess

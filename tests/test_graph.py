@@ -57,6 +57,7 @@ def test_topological_order_leaves_cycles_out_unless_broken():
     assert topological_order(succ, break_cycles=True) == [4, 1, 2, 3]   # broken at its earliest
 
 
+@pytest.mark.slow
 def test_a_chain_of_100000_walks_without_recursion():
     m = chain(DEEP)
     succ = successors(m)
@@ -68,6 +69,7 @@ def test_a_chain_of_100000_walks_without_recursion():
     assert detect_cycles(m) == []
 
 
+@pytest.mark.slow
 def test_a_cycle_of_100000_is_one_component():
     m = chain(DEEP)
     frags = dict(m.fragments)
@@ -128,6 +130,7 @@ def _renumbered(m: ir.Material, shift: int, reverse: bool = True) -> ir.Material
     return ir.Material(m.name, dict(reversed(items) if reverse else items))
 
 
+@pytest.mark.slow
 def test_same_graph_up_to_ids_on_a_deep_chain():
     m = chain(DEEP)
     assert same_graph(m, _renumbered(m, 7))
@@ -136,6 +139,7 @@ def test_same_graph_up_to_ids_on_a_deep_chain():
     assert not same_graph(m, ir.Material("x", frags))
 
 
+@pytest.mark.slow
 def test_same_graph_with_many_identical_fragments():
     # 20,000 identical colour -> clamp -> output chains, and as many identical dead colours
     n = 20_000

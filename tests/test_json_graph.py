@@ -204,6 +204,7 @@ def test_deterministic_and_ascii_free():
 
 @settings(deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(programs())
+@pytest.mark.slow
 def test_graph_json_graph(p):
     text = to_json(p)
     VALIDATOR.validate(json.loads(text))
@@ -217,6 +218,7 @@ def test_graph_json_graph(p):
 
 @settings(deadline=None, max_examples=50, suppress_health_check=[HealthCheck.too_slow])
 @given(materials())
+@pytest.mark.slow
 def test_json_and_bytes_give_the_same_graph(m):
     p = Program((m,))
     assert keyed(load_ok(to_json(p)).materials[0]) == keyed(decode_stream(encode_program(p, 1)).materials[0])
@@ -329,6 +331,7 @@ def test_never_raises_on_random_text(text):
 
 @settings(deadline=None, max_examples=300)
 @given(st.data())
+@pytest.mark.slow
 def test_never_raises_on_mutated_documents(data):
     text = (GOLDEN / "ramp.json").read_text()
     for _ in range(data.draw(st.integers(1, 4))):

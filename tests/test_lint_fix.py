@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 import matc
 from matc.project.fixes import Edit, apply_edits, fix_source, fixes_for
 
@@ -76,6 +78,7 @@ def test_the_stdlib_needs_no_fix():
         assert fix_source(text, str(p), lint_of(str(p)))[0] == text, p.name
 
 
+@pytest.mark.slow
 def test_cli_diff_changes_nothing_and_fix_rewrites(tmp_path):
     f = tmp_path / "m.mat"
     f.write_text(BROKEN)
@@ -142,6 +145,7 @@ UNUSED = "material m {\n    x = 1\n    output color(front: view())\n}\n"
 DROPPED = "material m {\n    output color(front: view())\n}\n"
 
 
+@pytest.mark.slow
 def test_fix_and_diff_take_the_command_line(tmp_path):
     f = tmp_path / "f.mat"
     f.write_text(UNUSED)
@@ -154,6 +158,7 @@ def test_fix_and_diff_take_the_command_line(tmp_path):
     assert r.returncode == 0 and f.read_text() == UNUSED
 
 
+@pytest.mark.slow
 def test_fix_and_diff_take_the_files_configuration_from_any_directory(tmp_path):
     cf = tmp_path / "cf"
     (tmp_path / "shared").mkdir()
@@ -182,6 +187,7 @@ def test_fix_and_diff_walk_directories_and_take_any_case_of_mat(tmp_path):
     assert (tmp_path / "data.json").read_text() == "{}\n"
 
 
+@pytest.mark.slow
 def test_fixing_files_that_import_each_other_is_done_in_one_run(tmp_path):
     # a's unused binding waits while a's lint sees b's misspelt noise type (an error); fixed as
     # one set, a is linted with b as fixed, so a second run has nothing left to do.

@@ -254,6 +254,7 @@ def test_a_warm_run_imports_neither_the_parser_nor_the_passes(tmp_path):
     assert not {"lark", "matc.frontend.parser", "matc.passes", "hashlib"} & imported
 
 
+@pytest.mark.slow
 def test_concurrent_runs_share_the_cache(tmp_path):
     for i in range(6):
         write(tmp_path / "p" / f"m{i}.mat", WARNED)

@@ -183,6 +183,7 @@ def test_reading_a_hostile_input_keeps_every_promise(command, hostile, tmp_path)
     assert not rs.touched(before, rs.snapshot(tmp_path), outputs)
 
 
+@pytest.mark.slow
 def test_a_hostile_input_through_a_real_process(tmp_path):
     """A handful through `python -m matc` itself: real descriptors, real argv."""
     rs.make_sparse(tmp_path / "huge.mat", MAX_TEXT_BYTES + 1)
@@ -303,6 +304,7 @@ def _one_line_reason(run):
 
 
 @pytest.mark.parametrize("command", list(BROKEN_STDOUT))
+@pytest.mark.slow
 def test_stdout_closed(command, tmp_path):
     (tmp_path / "good.mat").write_text(rs.GOOD_MAT)
     run = rs.run_subprocess(BROKEN_STDOUT[command], cwd=tmp_path, stdout=None, preexec=lambda: os.close(1))
@@ -310,6 +312,7 @@ def test_stdout_closed(command, tmp_path):
 
 
 @pytest.mark.parametrize("command", list(BROKEN_STDOUT))
+@pytest.mark.slow
 def test_stdout_a_full_device(command, tmp_path):
     (tmp_path / "good.mat").write_text(rs.GOOD_MAT)
     if rs.make_device(tmp_path / "full", "full") is None:
@@ -325,6 +328,7 @@ BIG_BAKE = ["bake", "m.mat", "-o", "out.exr", "--size", "2048", "--samples", "16
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.slow
 def test_a_bake_interrupted_while_writing_leaves_no_temporary_file(sig, tmp_path):
     (tmp_path / "m.mat").write_text((ROOT / "stdlib_materials" / "marble.mat").read_text())
     env = dict(os.environ, PYTHONPATH=str(ROOT))
@@ -381,6 +385,7 @@ LIMIT_CASES = {
 
 
 @pytest.mark.parametrize("case", list(LIMIT_CASES))
+@pytest.mark.slow
 def test_past_a_limit_is_a_diagnostic(case, tmp_path):
     name, text, argv = LIMIT_CASES[case]
     (tmp_path / name).write_text(text)
@@ -545,6 +550,7 @@ DEEP_COMMANDS = {"compile-json": ["compile", "P", "--target", "json"], "compile-
 
 @pytest.mark.parametrize("command", list(DEEP_COMMANDS))
 @pytest.mark.parametrize("case", list(DEEP_INPUTS))
+@pytest.mark.slow
 def test_deep_nesting_is_handled_or_refused_with_a_diagnostic(case, command, tmp_path):
     if command == "fmt-check" and not case.startswith("mat-"):
         pytest.skip("fmt reads matc source only")
@@ -617,6 +623,7 @@ def test_json_of_every_wrong_type_at_every_place(place, command, tmp_path, monke
                           lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=5), inner,
                                                                                       max_size=3), max_leaves=8),
        command=st.sampled_from(["compile", "lint", "import"]))
+@pytest.mark.slow
 def test_json_any_value_anywhere(tmp_path_factory, place, value, command):
     tmp_path = tmp_path_factory.mktemp("j")
     cwd = os.getcwd()

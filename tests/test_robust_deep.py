@@ -92,6 +92,7 @@ def _commands(src: Path) -> dict:
 
 @pytest.mark.parametrize("command", list(_commands(Path("x.mat"))))
 @pytest.mark.parametrize("construct", list(CONSTRUCTS))
+@pytest.mark.slow
 def test_deep_construct_through_every_command(tmp_path, construct, command):
     src = tmp_path / "deep.mat"
     src.write_text(CONSTRUCTS[construct](DEPTH), encoding="utf-8")
