@@ -286,6 +286,7 @@ class _Payload:
         return (open, (self.marker, "w"))
 
 
+@pytest.mark.slow
 def test_a_payload_planted_wherever_matc_reads_a_cache_from_never_runs(tmp_path):
     """The grammar's table ships in the package; no cache is ever a pickle,
     and no file in $TMPDIR, the user's or a shared cache directory or the

@@ -86,6 +86,7 @@ def lint_codes(text: str, path: Path):
             for d in matc.lint(matc.Source(text, str(path))).diagnostics]
 
 
+@pytest.mark.slow
 async def test_diagnostics_are_matc_lints_and_follow_edits(client, workdir):
     path = workdir / "edit.mat"
     text = MAIN.replace("lit * k", "lit * kk").replace("perlin", "perlni")

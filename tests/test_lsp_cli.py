@@ -6,9 +6,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
+@pytest.mark.slow
 def test_without_pygls_it_says_what_to_install():
     code = "import sys; sys.modules['pygls'] = None; from matc.cli import main; main(['lsp'])"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,

@@ -39,6 +39,7 @@ def _refused(tmp_path, *args, code: str, status: int = 2, source=MARBLE) -> str:
     return r.stderr
 
 
+@pytest.mark.slow
 def test_gltf_and_mtlx_bake_the_maps_they_need_and_pass_their_validators(tmp_path):
     (tmp_path / "maps").mkdir()
     r = _bake(tmp_path, "-o", "maps/{material}_{map}.png", "--gltf", "marble.gltf", "--mtlx", "marble.mtlx",
@@ -55,6 +56,7 @@ def test_gltf_and_mtlx_bake_the_maps_they_need_and_pass_their_validators(tmp_pat
     assert _validated(tmp_path / "marble.mtlx")[1] == (True, "")
 
 
+@pytest.mark.slow
 def test_maps_asked_for_come_first_and_a_glb_embeds_them(tmp_path):
     r = _bake(tmp_path, "--map", "color", "--map", "albedo", "-o", "{map}.png", "--gltf", "m.glb", "-f", "json")
     assert r.returncode == 0, r.stderr
@@ -62,6 +64,7 @@ def test_maps_asked_for_come_first_and_a_glb_embeds_them(tmp_path):
     _clean(_validator_report(tmp_path / "m.glb"))
 
 
+@pytest.mark.slow
 def test_several_materials_one_package_each_and_no_normal_where_nothing_displaces(tmp_path):
     src = tmp_path / "two.mat"
     src.write_text(TWO)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 
+import pytest
 from hypothesis import given, settings, strategies as st
 
 from matc.ir.fragments import Blender, BlendType, Clamp, Color, Material, Output
@@ -14,6 +15,7 @@ def add(a, b, **kw):
     return Blender(BlendType.ADD, a, b, **kw)
 
 
+@pytest.mark.slow
 def test_a_long_ring_does_not_recurse_and_is_named_by_its_ends():
     n = 30_000
     frags = {i: Clamp(data=(i + 1) % n) for i in range(n)}
@@ -37,6 +39,7 @@ def test_topological_order_puts_inputs_first_and_skips_cycles():
 @settings(max_examples=150, deadline=None)
 @given(st.integers(1, 12).flatmap(lambda n: st.lists(
     st.lists(st.integers(0, n - 1), max_size=3), min_size=n, max_size=n)))
+@pytest.mark.slow
 def test_components_agree_with_reachability(adj):
     succ = {i: list(dict.fromkeys(a)) for i, a in enumerate(adj)}
     comps = strongly_connected(succ)

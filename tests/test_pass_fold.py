@@ -1,10 +1,13 @@
 """fold_constants() beyond what tests/fixtures/passes/fold.txt shows: depth."""
 from __future__ import annotations
 
+import pytest
+
 from matc.ir.fragments import Blender, BlendType, Color, Material, Output
 from matc.passes import run_pipeline
 
 
+@pytest.mark.slow
 def test_a_deep_constant_chain():
     n = 20_000
     frags = {0: Color(0.0, 0.0, 0.0), 1: Color(1.0, 1.0, 1.0)}

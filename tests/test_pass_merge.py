@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from matc.ir.fragments import Blender, BlendType, Clamp, Color, Geometry, Material, Output
 from matc.passes import merge_identical
 
@@ -16,6 +18,7 @@ def test_nans_of_either_sign_are_one_value():
     assert out.fragments[6] == Blender(BlendType.ADD, 3, 3)
 
 
+@pytest.mark.slow
 def test_a_wide_graph_of_duplicates():
     n = 20_000
     frags = {}

@@ -2,6 +2,8 @@
 identity, the reachability helpers, depth."""
 from __future__ import annotations
 
+import pytest
+
 from matc.ir.fragments import Clamp, Color, Material, Output, View
 from matc.passes import prune_dead
 from matc.ir.graph import live, reachable, successors
@@ -18,6 +20,7 @@ def test_dangling_links_and_cycles_do_not_break_reachability():
     assert reachable(successors(m), [2, 55]) == {1, 2}
 
 
+@pytest.mark.slow
 def test_a_deep_chain_is_walked_without_recursion():
     n = 100_000
     frags = {0: View()}

@@ -74,6 +74,7 @@ def _stage(repo: Path, files: dict[str, str]):
 
 
 @pytest.mark.network
+@pytest.mark.slow
 def test_hooks_fail_on_findings_and_reformat(scratch, pre_commit_home):
     _stage(scratch, {"bad.mat": BAD, "ugly.mat": UGLY, "notes.txt": "material x {\n"})
     status, out = try_repo(scratch, pre_commit_home, "--all-files")
@@ -88,6 +89,7 @@ def test_hooks_fail_on_findings_and_reformat(scratch, pre_commit_home):
 
 
 @pytest.mark.network
+@pytest.mark.slow
 def test_hooks_pass_on_clean_files(scratch, pre_commit_home):
     _stage(scratch, {"good.mat": GOOD})
     status, out = try_repo(scratch, pre_commit_home, "--all-files")
@@ -96,6 +98,7 @@ def test_hooks_pass_on_clean_files(scratch, pre_commit_home):
 
 
 @pytest.mark.network
+@pytest.mark.slow
 def test_one_hook_by_id(scratch, pre_commit_home):
     _stage(scratch, {"ugly.mat": UGLY})
     status, out = try_repo(scratch, pre_commit_home, "matc-lint", "--all-files")
@@ -140,6 +143,7 @@ def _run_lint_step(tmp_path, **inputs):
                           timeout=120)
 
 
+@pytest.mark.slow
 def test_action_lint_step_annotates_and_writes_sarif(tmp_path):
     (tmp_path / "sub").mkdir()
     (tmp_path / "sub" / "bad.mat").write_text(BAD)

@@ -221,6 +221,7 @@ def test_preview_lights_replace_only_the_default():
     assert pv.preview_context(BakeContext(lights=())).lights == ()
 
 
+@pytest.mark.slow
 def test_gallery_renders_every_stdlib_material(tmp_path):
     written = pv.render_gallery(str(tmp_path), size=16, samples=1)
     names = sorted(Path(w).stem for w in written)

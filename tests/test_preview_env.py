@@ -251,6 +251,7 @@ def test_an_hdr_environment_and_the_studio_spelling_in_bake(tmp_path):
     assert 0.0 < got[0] < 1.0
 
 
+@pytest.mark.slow
 def test_pictures_do_not_depend_on_numpys_simd_loops(tmp_path):
     """The same environment look-ups and sRGB decoding, bit for bit, with
     numpy's CPU-specific loops (AVX2, AVX-512 ...) turned off: its float32

@@ -47,6 +47,7 @@ def read(path):
 # --------------------------------------------------------------------------- animation
 
 
+@pytest.mark.slow
 def test_animated_gif_has_the_frames_asked_for_and_they_differ(tmp_path):
     a, b = tmp_path / "a.gif", tmp_path / "b.gif"
     for out in (a, b):
@@ -149,6 +150,7 @@ def test_option_rules(tmp_path, args, words):
 # --------------------------------------------------------------------------- the gallery
 
 
+@pytest.mark.slow
 def test_gallery_image_regenerates_byte_for_byte(tmp_path):
     written = pv.render_gallery(str(tmp_path), sources=[str(STDLIB / "glass.mat")])
     assert [Path(w).name for w in written] == ["glass.png"]

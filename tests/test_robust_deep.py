@@ -110,6 +110,7 @@ def test_deep_construct_through_every_command(tmp_path, construct, command):
 
 
 @pytest.mark.parametrize("construct", ["parens", "unary-minus", "builtin-call", "ramp-mapping", "matrix-entry"])
+@pytest.mark.slow
 def test_past_max_nesting_is_e109_at_the_token(tmp_path, construct):
     src = tmp_path / "deeper.mat"
     src.write_text(CONSTRUCTS[construct](MAX_NESTING + 5), encoding="utf-8")
@@ -122,6 +123,7 @@ def test_past_max_nesting_is_e109_at_the_token(tmp_path, construct):
     assert diags[0]["location"]["line"] == 3 and diags[0]["location"]["column"] > MAX_NESTING
 
 
+@pytest.mark.slow
 def test_parens_at_max_nesting_compile_and_format(tmp_path):
     src = tmp_path / "limit.mat"
     src.write_text(CONSTRUCTS["parens"](MAX_NESTING - 2), encoding="utf-8")
@@ -133,6 +135,7 @@ def test_parens_at_max_nesting_compile_and_format(tmp_path):
     assert r.returncode == 0 and matc("lint", src).returncode == 0
 
 
+@pytest.mark.slow
 def test_min_nested_80000_deep_is_a_diagnostic(tmp_path):
     """80,000 nested min() are 80,002 fragments: E209, found while lowering."""
     src = tmp_path / "min.mat"
@@ -143,6 +146,7 @@ def test_min_nested_80000_deep_is_a_diagnostic(tmp_path):
     assert [d["code"] for d in diags] == ["E209"] and diags[0]["location"]["line"] == 2
 
 
+@pytest.mark.slow
 def test_binding_chain_is_not_nesting(tmp_path):
     """55,000 bindings x_i = x_(i-1) * x_(i-1): 55,001 fragments, nothing nested."""
     src = tmp_path / "chain.mat"
@@ -154,6 +158,7 @@ def test_binding_chain_is_not_nesting(tmp_path):
     assert len(graph["materials"][0]["fragments"]) == 55_002     # geometry, 55,000 products, output
 
 
+@pytest.mark.slow
 def test_exponential_function_expansion_is_refused_quickly(tmp_path):
     """Each function calls the previous twice: 2**40 fragments if expanded."""
     fns = "fn f0(x) = x\n" + "".join(f"fn f{i}(x) = f{i - 1}(x) + f{i - 1}(x)\n" for i in range(1, 41))
@@ -175,6 +180,7 @@ def _nested_clamps_json(n: int) -> str:
 
 
 @pytest.mark.parametrize("n", [200, 5000])
+@pytest.mark.slow
 def test_import_of_nested_clamps_is_readable_and_compiles_back(tmp_path, n):
     j = tmp_path / "clamps.json"
     j.write_text(_nested_clamps_json(n))
@@ -190,6 +196,7 @@ def test_import_of_nested_clamps_is_readable_and_compiles_back(tmp_path, n):
     assert len(json.loads(again.read_text())["materials"][0]["fragments"]) == n + 2
 
 
+@pytest.mark.slow
 def test_fmt_of_deep_min_is_linear(tmp_path):
     """10,000 nested min(): the layout is bounded by the input's size, not its square."""
     src = tmp_path / "min.mat"
