@@ -98,6 +98,7 @@ def scenes(draw) -> BakeContext:
 @SETTINGS
 @given(materials(max_fragments=10, floats=FLOATS, names=NAMES), scenes(), st.integers(0, 2 ** 32 - 1),
        st.booleans())
+@pytest.mark.slow
 def test_every_value_lies_within_its_range(material, context, seed, with_context):
     # texture bitmaps: a few nodes, so that the drawn ones are bound
     frags = {fid: (dataclasses.replace(f, bitmap=f.bitmap % 8) if isinstance(f, Texture) else f)

@@ -164,6 +164,7 @@ def _unblock_fifo_later(path: Path, after: float):
 
 @pytest.mark.parametrize("hostile", list(HOSTILE_INPUTS))
 @pytest.mark.parametrize("command", list(READING))
+@pytest.mark.slow
 def test_reading_a_hostile_input_keeps_every_promise(command, hostile, tmp_path):
     make, refuse = HOSTILE_INPUTS[hostile]
     if hostile == "directory" and command.startswith("lint"):

@@ -220,6 +220,7 @@ print(r.returncode, ru.ru_maxrss)
 
 
 @pytest.mark.skipif(sys.platform == "win32", reason="resource is POSIX")
+@pytest.mark.slow
 def test_many_functions_compile_in_memory_proportional_to_the_input(tmp_path):
     """2 MiB of `fn fN() = N` (the limit is 16 MiB; 16 MiB measured ~700 MB peak)."""
     src = tmp_path / "fns.mat"
@@ -237,6 +238,7 @@ def test_many_functions_compile_in_memory_proportional_to_the_input(tmp_path):
     assert peak_kib < 100 * 2 * 1024 + 64 * 1024     # under 100 bytes of memory per byte of input, + start-up
 
 
+@pytest.mark.slow
 def test_many_materials_lint(tmp_path):
     src = tmp_path / "many.mat"
     src.write_text("".join(f"material m{i} {{\n    unused = 1\n    output color(front: {i})\n}}\n"

@@ -191,6 +191,7 @@ def _alternative_chain(n: int) -> str:
     {"layers": ["map_u"]},                                              # auto: every path checked
     {"layers": ["map_u", "map_v"], "alternatives": {str(i): "a" for i in range(100_000)}},
 ])
+@pytest.mark.slow
 def test_a_chain_of_30000_alternatives_under_a_scene_does_not_hang(tmp_path, scene):
     """Choosing a path once walked what the path reads per alternative, and
     following chains of choices walked each chain per alternative: both
