@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 
+import cli_support
 from cli_support import matc
 from matc.diagnostics import CODES
 
@@ -52,12 +53,7 @@ material broken {
 
 def matc_process(*args, program=(sys.executable, "-m", "matc"), env_extra=None, timeout=120):
     """A real ``python -m matc`` (or ``program``) process, for what only a process shows."""
-    env = {k: v for k, v in os.environ.items() if k != "MATC_DEBUG"}
-    env.update(env_extra or {})
-    r = subprocess.run([*program, *map(str, args)], capture_output=True, cwd=ROOT, env=env, timeout=timeout,
-                       stdin=subprocess.DEVNULL)
-    assert b"Traceback (most recent call last)" not in r.stdout + r.stderr, r.stderr.decode(errors="replace")
-    return r
+    return cli_support.process(*args, program=program, env=env_extra, timeout=timeout)
 
 
 def err(r) -> str:
@@ -180,6 +176,7 @@ def test_exit_0_1_2(broken):
         assert "Error" in err(r) or "error" in err(r)
 
 
+@pytest.mark.slow
 def test_the_program_exits_0_1_2(broken):
     """The statuses as a shell sees them, from a real process."""
     assert [matc_process(*args).returncode for args in (["compile", GRAY], ["compile", broken], ["compile"])] \
@@ -301,6 +298,7 @@ def test_garbage_gets_a_reason_not_a_traceback(tmp_path, cmd, name, data):
 
 # --------------------------------------------------------------------------- determinism
 
+@pytest.mark.slow
 def test_output_is_identical_across_hash_seeds(warned):
     # One process a seed (the seed is fixed when the interpreter starts), four runs in it.
     files = [str(p) for p in sorted(STDLIB.glob("*.mat"))]
@@ -512,6 +510,7 @@ def _long_sum(n: int) -> bytes:
 @pytest.mark.parametrize("name, source", [("parens", _deep_parens(10_000)), ("sum", _long_sum(10_000))],
                          ids=["10000-parens", "10000-term-sum"])
 @pytest.mark.parametrize("cmd", ["compile", "lint"])
+@pytest.mark.slow
 def test_deep_input_compiles_or_is_refused_clearly(tmp_path, cmd, name, source):
     p = tmp_path / f"{name}.mat"
     p.write_bytes(source)

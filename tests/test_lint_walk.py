@@ -254,6 +254,7 @@ def test_a_warm_run_imports_neither_the_parser_nor_the_passes(tmp_path):
     assert not {"lark", "matc.frontend.parser", "matc.passes", "hashlib"} & imported
 
 
+@pytest.mark.slow
 def test_concurrent_runs_share_the_cache(tmp_path):
     for i in range(6):
         write(tmp_path / "p" / f"m{i}.mat", WARNED)
@@ -285,6 +286,7 @@ class _Payload:
         return (open, (self.marker, "w"))
 
 
+@pytest.mark.slow
 def test_a_payload_planted_wherever_matc_reads_a_cache_from_never_runs(tmp_path):
     """The grammar's table ships in the package; no cache is ever a pickle,
     and no file in $TMPDIR, the user's or a shared cache directory or the

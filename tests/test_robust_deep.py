@@ -92,6 +92,7 @@ def _commands(src: Path) -> dict:
 
 @pytest.mark.parametrize("command", list(_commands(Path("x.mat"))))
 @pytest.mark.parametrize("construct", list(CONSTRUCTS))
+@pytest.mark.slow
 def test_deep_construct_through_every_command(tmp_path, construct, command):
     src = tmp_path / "deep.mat"
     src.write_text(CONSTRUCTS[construct](DEPTH), encoding="utf-8")
@@ -109,6 +110,7 @@ def test_deep_construct_through_every_command(tmp_path, construct, command):
 
 
 @pytest.mark.parametrize("construct", ["parens", "unary-minus", "builtin-call", "ramp-mapping", "matrix-entry"])
+@pytest.mark.slow
 def test_past_max_nesting_is_e109_at_the_token(tmp_path, construct):
     src = tmp_path / "deeper.mat"
     src.write_text(CONSTRUCTS[construct](MAX_NESTING + 5), encoding="utf-8")
@@ -121,6 +123,7 @@ def test_past_max_nesting_is_e109_at_the_token(tmp_path, construct):
     assert diags[0]["location"]["line"] == 3 and diags[0]["location"]["column"] > MAX_NESTING
 
 
+@pytest.mark.slow
 def test_parens_at_max_nesting_compile_and_format(tmp_path):
     src = tmp_path / "limit.mat"
     src.write_text(CONSTRUCTS["parens"](MAX_NESTING - 2), encoding="utf-8")
@@ -132,6 +135,7 @@ def test_parens_at_max_nesting_compile_and_format(tmp_path):
     assert r.returncode == 0 and matc("lint", src).returncode == 0
 
 
+@pytest.mark.slow
 def test_min_nested_80000_deep_is_a_diagnostic(tmp_path):
     """80,000 nested min() are 80,002 fragments: E209, found while lowering."""
     src = tmp_path / "min.mat"
@@ -142,6 +146,7 @@ def test_min_nested_80000_deep_is_a_diagnostic(tmp_path):
     assert [d["code"] for d in diags] == ["E209"] and diags[0]["location"]["line"] == 2
 
 
+@pytest.mark.slow
 def test_binding_chain_is_not_nesting(tmp_path):
     """55,000 bindings x_i = x_(i-1) * x_(i-1): 55,001 fragments, nothing nested."""
     src = tmp_path / "chain.mat"
@@ -153,6 +158,7 @@ def test_binding_chain_is_not_nesting(tmp_path):
     assert len(graph["materials"][0]["fragments"]) == 55_002     # geometry, 55,000 products, output
 
 
+@pytest.mark.slow
 def test_exponential_function_expansion_is_refused_quickly(tmp_path):
     """Each function calls the previous twice: 2**40 fragments if expanded."""
     fns = "fn f0(x) = x\n" + "".join(f"fn f{i}(x) = f{i - 1}(x) + f{i - 1}(x)\n" for i in range(1, 41))
@@ -174,6 +180,7 @@ def _nested_clamps_json(n: int) -> str:
 
 
 @pytest.mark.parametrize("n", [200, 5000])
+@pytest.mark.slow
 def test_import_of_nested_clamps_is_readable_and_compiles_back(tmp_path, n):
     j = tmp_path / "clamps.json"
     j.write_text(_nested_clamps_json(n))
@@ -189,6 +196,7 @@ def test_import_of_nested_clamps_is_readable_and_compiles_back(tmp_path, n):
     assert len(json.loads(again.read_text())["materials"][0]["fragments"]) == n + 2
 
 
+@pytest.mark.slow
 def test_fmt_of_deep_min_is_linear(tmp_path):
     """10,000 nested min(): the layout is bounded by the input's size, not its square."""
     src = tmp_path / "min.mat"
@@ -212,6 +220,7 @@ print(r.returncode, ru.ru_maxrss)
 
 
 @pytest.mark.skipif(sys.platform == "win32", reason="resource is POSIX")
+@pytest.mark.slow
 def test_many_functions_compile_in_memory_proportional_to_the_input(tmp_path):
     """2 MiB of `fn fN() = N` (the limit is 16 MiB; 16 MiB measured ~700 MB peak)."""
     src = tmp_path / "fns.mat"
@@ -229,6 +238,7 @@ def test_many_functions_compile_in_memory_proportional_to_the_input(tmp_path):
     assert peak_kib < 100 * 2 * 1024 + 64 * 1024     # under 100 bytes of memory per byte of input, + start-up
 
 
+@pytest.mark.slow
 def test_many_materials_lint(tmp_path):
     src = tmp_path / "many.mat"
     src.write_text("".join(f"material m{i} {{\n    unused = 1\n    output color(front: {i})\n}}\n"
