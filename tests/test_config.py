@@ -289,7 +289,7 @@ def _project(tmp_path: Path) -> Path:
 
 def _every_entry_point(f: Path):
     """What lint, compile, bake and the language server make of ``f``."""
-    from matc.lsp.server import _lint as lsp_lint
+    from matc.lsp.lint_worker import lint as lsp_lint      # what the server's lint processes run
     from matc.runtime.bake import BakeSettings
     text = f.read_text()
     baked = api.bake_texture(str(f), settings=BakeSettings(width=2, height=2))

@@ -102,7 +102,9 @@ def images(tmp_path_factory):
     d = tmp_path_factory.mktemp("img")
     rng = np.random.default_rng(7)
     out = {}
-    for name, shape, chans in (("rgba", (5, 7, 4), ("R", "G", "B", "A")), ("grey", (3, 4, 1), ("Y",))):
+    # odd sizes for bitmaps; environments are latitude-longitude, twice as wide as high (E703 otherwise)
+    for name, shape, chans in (("rgba", (5, 7, 4), ("R", "G", "B", "A")), ("grey", (3, 4, 1), ("Y",)),
+                               ("env_rgba", (5, 10, 4), ("R", "G", "B", "A")), ("env_grey", (3, 6, 1), ("Y",))):
         px = rng.uniform(-2, 3, shape).astype(np.float32)
         path = str(d / f"{name}.exr")
         spec = oiio.ImageSpec(shape[1], shape[0], shape[2], "float")
@@ -241,7 +243,7 @@ def test_environment_image_and_irradiance(images, tmp_path):
                    "transparency(ior: 1.4) + light(ambient))\n}\n")
     program = _stdlib(src)
     (m,) = program.materials
-    for img in ("rgba", "grey"):
+    for img in ("env_rgba", "env_grey"):
         ctx = BakeContext(environment=Environment("image", file=images[img]))
         pts, n = _extreme_points(400)
         pts = {**pts, "normal": (np.float32(0.0), np.float32(0.6), np.float32(0.8)),
