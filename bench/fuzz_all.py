@@ -43,6 +43,7 @@ import random
 import re
 import sys
 import tempfile
+import threading
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -739,8 +740,11 @@ def _output_bytes(case_dir: Path, outputs) -> int:
 def execute(case: Case, case_dir: Path) -> list:
     """Run one case in ``case_dir`` (cleared first); the promises it broke."""
     clear_dir(case_dir)
+    stop = threading.Event()
     if case.reader == "cli":
         make_fixtures(case_dir)
+        # a FIFO named on the command line is read as cat reads it, so it has a writer here
+        threading.Thread(target=_serve_fifo, args=(case_dir / "fixtures" / "fifo", stop), daemon=True).start()
     for rel, data in case.files.items():
         _make_dirs(case_dir, rel.split("/")[:-1])
         (case_dir / rel).write_bytes(data)
@@ -754,6 +758,7 @@ def execute(case: Case, case_dir: Path) -> list:
         after = rs.snapshot(case_dir)
         again = rs.run_inprocess(case.argv, case.stdin) if case.again and run.status in (0, 1) else None
         after_again = rs.snapshot(case_dir) if again else after
+    stop.set()
     input_bytes = sum(len(d) for d in case.files.values()) + len(case.stdin) + sum(len(a) for a in case.argv)
     image_outputs = [o for o in case.outputs if o.endswith((".exr", ".png"))]
     # Only outputs the run wrote count: fmt may rewrite its inputs, but one it
@@ -761,7 +766,8 @@ def execute(case: Case, case_dir: Path) -> list:
     written = {o for o in case.outputs if before.get(o) != after.get(o)} - set(image_outputs)
     found = rs.problems(run, input_bytes, _output_bytes(case_dir, written),
                         check_stdout_controls=case.text_stdout)
-    changed = [c for c in rs.touched(before, after, case.outputs) if not _bitmap_image(c, case)]
+    served = ("fixtures/fifo",) if case.reader == "cli" else ()      # its writer moves its times
+    changed = [c for c in rs.touched(before, after, case.outputs + served) if not _bitmap_image(c, case)]
     if changed:
         found.append(("touched", "; ".join(changed)[:300]))
     if again is not None:
@@ -774,6 +780,26 @@ def execute(case: Case, case_dir: Path) -> list:
     if name:
         found.append(("leak", f"the environment variable {name} is in the output"))
     return found
+
+
+def _serve_fifo(path: Path, stop: threading.Event) -> None:
+    """Write a good material into the FIFO ``path`` each time a reader opens
+    it, until ``stop`` (never blocking: a case that does not read it ends)."""
+    data = rs.GOOD_MAT.encode()
+    while not stop.is_set():
+        try:
+            fd = os.open(path, os.O_WRONLY | os.O_NONBLOCK)
+        except OSError:                     # ENXIO: no reader yet (or the FIFO is gone)
+            stop.wait(0.02)
+            continue
+        try:
+            os.set_blocking(fd, True)
+            os.write(fd, data)
+        except OSError:
+            pass
+        finally:
+            os.close(fd)
+        stop.wait(0.1)
 
 
 def _make_dirs(top: Path, parts: list) -> None:

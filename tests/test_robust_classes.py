@@ -149,10 +149,13 @@ HOSTILE_INPUTS = {
 }
 
 
-def _write_later(path: Path, data: bytes):
-    """Write ``data`` into the FIFO once a reader has it open (for 10 s at most)."""
+def _write_later(path: Path, data: bytes, seconds: float = 120.0):
+    """Write ``data`` into the FIFO each time a reader has it open, for
+    ``seconds`` (a loaded machine may take many seconds to start the run, and
+    a hung run is retried in a fresh interpreter, which must find a writer too)."""
     def go():
-        for _ in range(200):
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline and path.exists():
             try:
                 fd = os.open(path, os.O_WRONLY | os.O_NONBLOCK)
             except OSError:                 # ENXIO: nobody is reading it yet
@@ -164,7 +167,7 @@ def _write_later(path: Path, data: bytes):
             except OSError:
                 pass
             os.close(fd)
-            return
+            time.sleep(0.2)                 # the reader sees the end before a next writer opens
     threading.Thread(target=go, daemon=True).start()
 
 

@@ -129,6 +129,14 @@ def check_gl(ctx, doing: str) -> None:
         raise GlFailure(f"the OpenGL driver failed {doing} ({', '.join(errors)})")
 
 
+def clear_gl_errors(ctx) -> None:
+    """Forget what an earlier, failed call left flagged (GL keeps an error
+    until it is read): a bake or an evaluation reports only its own."""
+    for _ in range(64):
+        if ctx.error == "GL_NO_ERROR":
+            break
+
+
 @dataclass(frozen=True)
 class GlLimits:
     """What the driver can do at once (the bake splits its work to fit)."""
@@ -303,6 +311,7 @@ def evaluate_gl(material, output: str = "color", side: str = "front", *, points,
     problems = check_context(material, output, side, context, points)
     if problems:
         raise MatcError(problems)
+    clear_gl_errors(gl_context())
     shader = _PointsShader(material, output, side, context, timings)
     try:
         return shader(points, timings)
@@ -568,9 +577,7 @@ def _start(material, settings, context):
     if why is not None:
         raise MatcError([diag("E901", f"--engine gl: {why}; use --engine numpy"
                               + (" (or --precision float32)" if settings.precision != "float32" else ""))])
-    ctx = gl_context()
-    while ctx.error != "GL_NO_ERROR":   # what an earlier, failed bake left is not this one's
-        pass
+    clear_gl_errors(gl_context())
     cls = _ComputeBands if settings.samples == 1 else _PointBands
     return cls(material, settings, context)
 
