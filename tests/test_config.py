@@ -37,6 +37,14 @@ def cli(*args, cwd=None):
                           cwd=cwd or ROOT, env=env, timeout=120)
 
 
+def _assert_e902_at(cfg: Path, line: int, col: int, words: str) -> None:
+    with pytest.raises(MatcError) as e:
+        load_config(str(cfg))
+    d = e.value.diagnostics[0]
+    assert d.code == "E902" and words in d.message, d.message
+    assert (d.span.file, d.span.line, d.span.col) == (str(cfg), line, col)
+
+
 def test_no_configuration_reports_everything(tmp_path):
     f = write(tmp_path / "a.mat", WARNED)
     assert codes(api.lint(str(f))) == ["W402", "W401"]
@@ -176,12 +184,7 @@ def test_compile_takes_the_import_path_too(tmp_path):
     ('approx-error = 1e400\n', 1, 16, "'approx-error': an approximation error must be a number above 0"),
 ])
 def test_a_broken_configuration_is_e902_at_its_place(tmp_path, text, line, col, words):
-    cfg = write(tmp_path / "matc.toml", text)
-    with pytest.raises(MatcError) as e:
-        load_config(str(cfg))
-    d = e.value.diagnostics[0]
-    assert d.code == "E902" and words in d.message, d.message
-    assert (d.span.file, d.span.line, d.span.col) == (str(cfg), line, col)
+    _assert_e902_at(write(tmp_path / "matc.toml", text), line, col, words)
 
 
 @pytest.mark.parametrize("text, line, col, words", [
@@ -192,12 +195,7 @@ def test_a_broken_configuration_is_e902_at_its_place(tmp_path, text, line, col, 
     ('[tool]\nmatc = 3\n', 2, 8, "'tool.matc' must be a table"),
 ])
 def test_a_broken_pyproject_is_e902_at_the_value_however_spelt(tmp_path, text, line, col, words):
-    cfg = write(tmp_path / "pyproject.toml", text)
-    with pytest.raises(MatcError) as e:
-        load_config(str(cfg))
-    d = e.value.diagnostics[0]
-    assert d.code == "E902" and words in d.message, d.message
-    assert (d.span.line, d.span.col) == (line, col)
+    _assert_e902_at(write(tmp_path / "pyproject.toml", text), line, col, words)
 
 
 @pytest.mark.parametrize("table", [
