@@ -56,7 +56,7 @@ def main() -> int:
     from matc.runtime.image_files import ImageWriter
     from matc.cli import main as cli_main
     from matc.compiler import compile_paths
-    from matc.runtime.context import BakeContext
+    from matc.ir.context import BakeContext
     from matc.runtime.gl_engine import Timings, bake_image_gl, gl_refusal, gl_context
     from matc.runtime import workers
 

@@ -39,7 +39,7 @@ def main() -> int:
     from matc.runtime.bake import BakeSettings, bake_array
     from matc.backends.glsl import emit_glsl
     from matc.compiler import compile_paths
-    from matc.runtime.context import BakeContext
+    from matc.ir.context import BakeContext
     from matc.runtime.gl_engine import GlUnavailable, _compile, bake_image_gl, gl_context
     from matc.ir.fragments import Program
 

@@ -28,7 +28,7 @@ def main() -> None:
     from matc.compiler import compile_paths
     from matc.runtime import sampling
     from matc.runtime.bake import BakeSettings
-    from matc.runtime.context import BakeContext
+    from matc.ir.context import BakeContext
     from matc.runtime.render import source_bitmaps
     kind, bits = ("png", 16) if args.format == "png16" else (args.format, None)
     print(f"--samples auto at {args.size}x{args.size}, {args.format}")

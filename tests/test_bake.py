@@ -13,7 +13,7 @@ from click.testing import CliRunner
 from matc.runtime import bake
 from matc.runtime.bake import BakeSettings, bake_array, bake_to_file
 from matc.cli import cli
-from matc.runtime.context import BakeContext
+from matc.ir.context import BakeContext
 from matc.diagnostics import MatcError
 from matc.frontend.loader import load_source
 

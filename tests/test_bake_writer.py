@@ -12,7 +12,7 @@ from matc.diagnostics import MatcError
 from matc.frontend.loader import load_source
 from matc.runtime import bake
 from matc.runtime.bake import BakeSettings, bake_array, bake_to_file, metadata
-from matc.runtime.context import BakeContext
+from matc.ir.context import BakeContext
 from matc.runtime.image_files import ImageWriter
 
 SOURCE = '''material m {

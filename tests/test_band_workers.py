@@ -22,7 +22,7 @@ from matc.compiler import compile_paths
 from matc.diagnostics import MatcError
 from matc.runtime import workers
 from matc.runtime.bake import BakeSettings, bake_array, band_rows, numpy_engine
-from matc.runtime.context import BakeContext
+from matc.ir.context import BakeContext
 from matc.runtime.evaluate import load_image
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -12,7 +12,7 @@ from cli_support import matc
 
 from matc.runtime import benchmark as bm
 from matc.compiler import compile_paths
-from matc.runtime.context import BakeContext
+from matc.ir.context import BakeContext
 from matc.diagnostics import MatcError
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -299,7 +299,7 @@ def test_lod_fallback_looks_like_its_texture_from_afar(tmp_path):
     """lod's #8a8278 was picked as linear values to match the stone bitmap; as
     sRGB it is #c2bdb6, and path B still looks like path A from afar."""
     from matc.compiler import compile_paths
-    from matc.runtime.context import BakeContext
+    from matc.ir.context import BakeContext
     from matc.runtime.render import source_bitmaps
     lod = os.path.join(ROOT, "stdlib_materials", "lod.mat")
     (m,) = compile_paths([lod]).program.materials

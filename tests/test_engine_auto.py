@@ -175,7 +175,7 @@ material pictured {
 def test_a_bitmap_past_the_texture_size_limit_bakes_with_numpy_and_says_so(tmp_path, monkeypatch):
     gl_or_skip()
     from matc.runtime import gl_engine
-    from matc.runtime.context import BakeContext
+    from matc.ir.context import BakeContext
     monkeypatch.setattr(gl_engine, "gl_limits", lambda: gl_engine.GlLimits(16, (65535,) * 3, 1 << 27))
     picture = tmp_path / "wide.exr"
     spec = oiio.ImageSpec(20, 3, 3, "float")

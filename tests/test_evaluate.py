@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from matc.ir import fragments as ir
-from matc.runtime.context import BakeContext, Environment, LightSource
+from matc.ir.context import BakeContext, Environment, LightSource
 from matc.diagnostics import MatcError
 from matc.runtime.evaluate import check_context, evaluate, needed, output_root, plane_points
 from matc.frontend.loader import load_source

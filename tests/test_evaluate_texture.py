@@ -5,7 +5,7 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from matc.runtime.context import BakeContext, Environment
+from matc.ir.context import BakeContext, Environment
 from matc.diagnostics import MatcError
 from matc.runtime.evaluate import check_context, evaluate, load_image, plane_points
 from matc.frontend.loader import load_source

@@ -10,7 +10,7 @@ import pytest
 
 from matc.frontend.loader import load_source
 from matc.runtime import noise, numpy_xp
-from matc.runtime.context import BakeContext
+from matc.ir.context import BakeContext
 from matc.runtime.evaluate import evaluate, plane_points
 from matc.runtime.numpy_xp import NumpyMath
 from matc.semantics.xp import SCALAR, channelwise

@@ -304,7 +304,7 @@ GOLDEN_FORMS = {
 
 
 def _golden_context():
-    from matc.runtime.context import DEFAULT_LAYERS, BakeContext
+    from matc.ir.context import DEFAULT_LAYERS, BakeContext
     return BakeContext(layers={**DEFAULT_LAYERS, "a": "u", "b": "position", "c": (0.25, -0.0, 2.0)})
 
 

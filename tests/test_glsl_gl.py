@@ -22,7 +22,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from glsl_support import STAGE, assert_glslang_all_ok, functions_harness, require_gl
 from matc.backends.glsl import FORMS, VERSIONS, emit_glsl
 from matc.compiler import compile_paths
-from matc.runtime.context import BakeContext, Environment, LightSource
+from matc.ir.context import BakeContext, Environment, LightSource
 from matc.runtime.evaluate import evaluate, plane_points
 from matc.ir.fragments import FragmentType, Geometry, Material, Program, Texture
 
@@ -56,7 +56,7 @@ def _forms(version):
 def _layer_context(program: Program) -> BakeContext:
     """The default context, plus every geometry layer the program reads (as the
     position) so the compute form can be written."""
-    from matc.runtime.context import DEFAULT_LAYERS
+    from matc.ir.context import DEFAULT_LAYERS
     names = {l for m in program.materials for f in m.fragments.values() if isinstance(f, Geometry)
              for l in (f.layer_r, f.layer_g, f.layer_b) if l}
     return BakeContext(layers={**{n: "position" for n in names}, **DEFAULT_LAYERS})

@@ -15,7 +15,7 @@ from matc.backends.glsl.library import ORDER, helpers
 from matc.backends.glsl.record import Recorder
 from matc.backends.glsl.scene import Needs
 from matc.compiler import compile_paths
-from matc.runtime.context import BakeContext
+from matc.ir.context import BakeContext
 
 LIB = Path(__file__).resolve().parent.parent / "matc" / "backends" / "glsl" / "lib"
 EVERY = Path(__file__).resolve().parent / "golden" / "glsl" / "every_fragment.mat"

@@ -9,7 +9,7 @@ from cli_support import matc
 
 from matc.runtime import preview as pv
 from matc.compiler import compile_paths
-from matc.runtime.context import BakeContext, Environment, LightSource
+from matc.ir.context import BakeContext, Environment, LightSource
 from matc.diagnostics import MatcError
 
 ROOT = Path(__file__).resolve().parent.parent

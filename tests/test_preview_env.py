@@ -17,7 +17,7 @@ from matc.compiler import compile_paths
 from matc.diagnostics import MatcError
 from matc.runtime import preview as pv
 from matc.runtime import studio
-from matc.runtime.context import STUDIO_ENVIRONMENT, BakeContext, Environment, parse_environment
+from matc.ir.context import STUDIO_ENVIRONMENT, BakeContext, Environment, parse_environment
 from matc.runtime.envmap import irradiance_coefficients, texel_directions
 from matc.runtime.evaluate import evaluate, load_image
 from matc.runtime.tonemap import DisplayTransform

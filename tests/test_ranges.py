@@ -29,7 +29,7 @@ from matc.ir.fragments import (Alternative, Animation, Blender, BlendType, Clamp
                                LightType, Material, Matrix, Noise, NoiseType, Output, Ramp, RampPoint,
                                RampType, Texture)
 from matc.passes.ranges import UNBOUNDED, Interval, Range, range_of, value_ranges
-from matc.runtime.context import BakeContext, Environment, LightSource
+from matc.ir.context import BakeContext, Environment, LightSource
 from matc.runtime.evaluate import Image, evaluate
 
 EXAMPLES = int(os.environ.get("MATC_RANGE_EXAMPLES", "150"))
@@ -341,7 +341,7 @@ def test_a_context_the_evaluator_refuses_gives_unbounded_not_an_exception():
 
 def test_the_cosine_of_unit_vectors_stays_in_minus_one_one():
     from matc.ir.fragments import Volume
-    from matc.runtime.context import normalize
+    from matc.ir.context import normalize
     ctx = BakeContext(lights=(LightSource("directional", normalize((-0.5, 0.6, 0.65)), (0.8, 0.8, 0.8)),))
     lit, vol = ranges_of(Light(type=LightType.DIRECT_AND_AMBIENT), Volume(col_r=0.5), context=ctx)
     # a box of normals would give 0.8 * 1.75 + 0.2: the normal and the light are unit vectors

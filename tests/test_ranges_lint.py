@@ -139,7 +139,7 @@ def test_no_range_warning_about_what_a_failed_expression_stands_in_for(tmp_path)
 
 
 def test_bake_metadata_records_declared_layer_ranges_only_when_there_are_some():
-    from matc.runtime.context import BakeContext
+    from matc.ir.context import BakeContext
     assert "layer_ranges" not in BakeContext().to_json()
     got = BakeContext(layer_ranges={"temp": ((0.0, 100.0),) * 3}).to_json()["layer_ranges"]
     assert got == {"temp": [[0.0, 100.0]] * 3}

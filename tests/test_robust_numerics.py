@@ -31,7 +31,7 @@ from matc.backends.glsl import emit_glsl
 from matc.backends.wire import EncodeError, encode_material
 from matc.cli import cli
 from matc.runtime.bake import sample_mean
-from matc.runtime.context import BakeContext
+from matc.ir.context import BakeContext
 from matc.runtime.evaluate import evaluate
 from matc.ir.fragments import (Blender, BlendType, Clamp, Color, Geometry, Material, Matrix, Output, Program,
                      Ramp, RampChannel, RampPoint, RampType)

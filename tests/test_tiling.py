@@ -16,7 +16,7 @@ from matc.compiler import compile_paths
 from matc.passes.tiling import Affine, analyse_tiling, shape_kind
 from matc.runtime import noise
 from matc.runtime.bake import BakeSettings
-from matc.runtime.context import BakeContext, LightSource
+from matc.ir.context import BakeContext, LightSource
 from matc.runtime.evaluate import output_root
 from matc.runtime.seam import seam
 from matc.semantics.noise import UNTILED, Tiling, in_range

@@ -12,7 +12,7 @@ from glsl_support import require_gl
 from matc import api
 from matc.ir.fragments import Material, Noise, NoiseType, Output, View
 from matc.runtime.bake import BakeSettings
-from matc.runtime.context import BakeContext
+from matc.ir.context import BakeContext
 from matc.runtime.evaluate import evaluate
 from matc.semantics.noise import Tiling
 

@@ -13,7 +13,7 @@ import pytest
 from matc.compiler import compile_paths
 from matc.frontend.loader import load_source
 from matc.passes.tiling import Affine, analyse_tiling
-from matc.runtime.context import BakeContext
+from matc.ir.context import BakeContext
 from matc.runtime.evaluate import evaluate, output_root
 
 STDLIB = Path(__file__).resolve().parent.parent / "stdlib_materials"

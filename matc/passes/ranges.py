@@ -31,7 +31,7 @@ analysis.range_of(fragments, arg)``; per channel ``r.channels[i].lo`` and
 r.may_nan`` is what a ramp can cover; when it is not,
 ``unbounded_origins`` names what to clamp or declare in the scene.
 
-``context`` (a matc.runtime.context.BakeContext) supplies the scene:
+``context`` (a matc.ir.context.BakeContext) supplies the scene:
 
 * the surface: u, v in [0, 1]; position in [-1, 1]^3 (the bake plane's (u,
   v, 0) and the preview's unit sphere lie inside); normal and eye any unit
@@ -51,7 +51,7 @@ r.may_nan`` is what a ramp can cover; when it is not,
   unbounded (the time moves);
 * an alternative: the path the context chooses.
 
-``context=None`` is the default bake context (matc.runtime.context) with
+``context=None`` is the default bake context (matc.ir.context) with
 either path of an alternative possible: what holds before a renderer chose.
 """
 from __future__ import annotations
@@ -152,7 +152,7 @@ class _ContextScene(Scene):
 
     def surface(self, name: str) -> tuple:
         if name == "view":      # a seen surface faces the viewer: its eye-space normal has z >= 0
-            from matc.runtime.context import bake_directions
+            from matc.ir.context import bake_directions
             z = min(0.0, bake_directions(self.ctx, "front")[2][2])
             return (_SURFACE_BOX, _SURFACE_BOX, Interval(z, 1.0))
         return (_SURFACE_BOX,) * 3
@@ -172,7 +172,7 @@ class _ContextScene(Scene):
         return EVERYTHING if got is None else got
 
     def lights(self):
-        from matc.runtime.context import normalize
+        from matc.ir.context import normalize
         out = []
         for light in self.ctx.lights:
             vec = normalize(light.vector, "light direction") if light.kind == "directional" else light.vector
@@ -414,7 +414,7 @@ class RangeAnalysis:
     whose fragments change under their ids should get a new analysis.)"""
 
     def __init__(self, context=None):
-        from matc.runtime.context import BakeContext
+        from matc.ir.context import BakeContext
         self.context = context
         self._ns = IntervalMath(_ContextScene(context if context is not None else BakeContext()))
         self._got: dict[int, Range] = {}

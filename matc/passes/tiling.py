@@ -223,7 +223,7 @@ class ShapeMath:
     """matc.semantics' namespace over shapes, on the bake plane of ``context``."""
 
     def __init__(self, context, side: str):
-        from matc.runtime.context import bake_directions, normalize
+        from matc.ir.context import bake_directions, normalize
         self.ctx = context
         normal, eye, view = bake_directions(context, side)
         position = (Affine(0.0, 1.0, 0.0), Affine(0.0, 0.0, 1.0), 0.0)

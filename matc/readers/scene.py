@@ -33,7 +33,7 @@ from functools import lru_cache
 from json.decoder import scanstring
 from typing import Mapping, Optional
 
-from matc.runtime.context import (DEFAULT_LAYERS, BakeContext, Environment, LightSource, POINT_LAYERS,
+from matc.ir.context import (DEFAULT_LAYERS, BakeContext, Environment, LightSource, POINT_LAYERS,
                       normalize)
 from matc.diagnostics import Diagnostic, MatcError, dedupe, diag
 from matc.display import display, display_path

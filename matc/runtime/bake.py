@@ -46,7 +46,7 @@ import numpy as np
 
 from matc.runtime import engines, workers
 from matc.system.atomic import atomic_path
-from matc.runtime.context import BakeContext
+from matc.ir.context import BakeContext
 from matc.diagnostics import MatcError, diag
 from matc.display import display
 from matc.runtime.image_files import Encoding, ImageWriter, choose_encoding, file_kind, metadata

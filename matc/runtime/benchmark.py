@@ -36,7 +36,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from matc.runtime.bake import BakeSettings, bake_array, check_settings
-from matc.runtime.context import BakeContext
+from matc.ir.context import BakeContext
 from matc.diagnostics import MatcError, diag
 from matc.runtime.evaluate import needed, output_root
 from matc.ir.fragments import Alternative, Material

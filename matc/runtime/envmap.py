@@ -1,7 +1,7 @@
 """Equirectangular (latitude-longitude) environment images: the direction of
 each texel and the irradiance coefficients of matc.semantics.environment.
 
-The convention is matc.runtime.context.Environment's: z up, u = 0.5 +
+The convention is matc.ir.context.Environment's: z up, u = 0.5 +
 atan2(y, x) / 2pi, v = 0.5 + asin(z) / pi, image row 0 at the top (v = 1).
 """
 from __future__ import annotations

@@ -66,7 +66,7 @@ from typing import Mapping, Optional
 
 import numpy as np
 
-from matc.runtime.context import BakeContext, bake_directions, normalize
+from matc.ir.context import BakeContext, bake_directions, normalize
 from matc.diagnostics import Diagnostic, MatcError, diag
 from matc.display import display
 from matc.limits import MAX_BITMAP_TEXELS, MAX_ENVIRONMENT_TEXELS, MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, MAX_ROW_SAMPLES, MAX_SAMPLES

@@ -303,7 +303,7 @@ def evaluate_gl(material, output: str = "color", side: str = "front", *, points,
     context, through the ``points`` compute shader.  float32 only.  Raises
     MatcError as evaluate does (E700 missing layer or bitmap, E701 no such
     output side), GlUnavailable without a GL 4.3 context."""
-    from matc.runtime.context import BakeContext
+    from matc.ir.context import BakeContext
     from matc.runtime.evaluate import check_context, output_root
 
     context = context or BakeContext()
@@ -401,7 +401,7 @@ def bake_image_gl(material, output: str = "color", side: str = "front", *, width
     One sample per pixel, the bake plane of evaluate.plane_points."""
     import numpy as np
     from matc.backends.glsl import LOCAL_SIZE, emit_glsl
-    from matc.runtime.context import BakeContext
+    from matc.ir.context import BakeContext
     from matc.ir.fragments import Program
 
     context = context or BakeContext()

@@ -29,7 +29,7 @@ from matc.diagnostics import MatcError, diag
 from matc.ir.fragments import (Alternative, Blender, BlendType, Color, Light, Material, Matrix, Reflection,
                                Transparency, Volume, relink)
 from matc.ir.printer import describe
-from matc.runtime.context import BakeContext
+from matc.ir.context import BakeContext
 from matc.semantics.table import read_links
 
 #: The maps matc defines beyond the material's own output labels.

@@ -58,7 +58,7 @@ import numpy as np
 
 from matc import __version__
 from matc.system.atomic import atomic_path, write_error
-from matc.runtime.context import STUDIO_ENVIRONMENT, BakeContext, Environment, LightSource, normalize
+from matc.ir.context import STUDIO_ENVIRONMENT, BakeContext, Environment, LightSource, normalize
 from matc.runtime.tonemap import DisplayTransform
 from matc.diagnostics import MatcError, diag
 from matc.display import display

@@ -107,7 +107,7 @@ def build_context(scene, options: ContextOptions, alternative: Optional[str] = N
     """The bake context ``options`` describe, on top of the scene's (MatcError
     E901 on bad specs).  ``base_bitmaps`` (a VML input's own bitmap nodes) sit
     under the scene's and the options'."""
-    from matc.runtime import context as ctxmod
+    from matc.ir import context as ctxmod
     ctx = scene.context() if scene else ctxmod.BakeContext()
     ch: dict = {}
     if options.layers:
@@ -137,7 +137,7 @@ def build_context(scene, options: ContextOptions, alternative: Optional[str] = N
 def plane_context(scene, options: ContextOptions, base_bitmaps, normal: Optional[str], view: Optional[str]):
     """build_context, with the bake plane's ``normal`` and ``view`` X,Y,Z specs
     (the bake's --normal and --view) over it."""
-    from matc.runtime import context as ctxmod
+    from matc.ir import context as ctxmod
     ctx = build_context(scene, options, options.alternative, base_bitmaps=base_bitmaps)
     ch: dict = {}
     if normal:
@@ -206,7 +206,7 @@ class BakeJob:
     cluster's workers can take it)."""
     material: object                    # matc.ir.fragments.Material
     settings: object                    # matc.runtime.bake.BakeSettings
-    context: object                     # matc.runtime.context.BakeContext
+    context: object                     # matc.ir.context.BakeContext
     source_sha256: Optional[str]
 
 

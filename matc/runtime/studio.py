@@ -2,7 +2,7 @@
 draws itself, so that every preview has highlights and nothing is downloaded.
 
 The image is equirectangular in the evaluator's convention
-(matc.runtime.context.Environment, "image": z up, u = 0.5 + atan2(y, x) / 2pi,
+(matc.ir.context.Environment, "image": z up, u = 0.5 + atan2(y, x) / 2pi,
 v = 0.5 + asin(z) / pi, row 0 at the top).  The preview's camera looks down
 -z, so the environment's +z is behind the camera and its y is the picture's
 up.  In it:
@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from matc.runtime.context import STUDIO_ENVIRONMENT
+from matc.ir.context import STUDIO_ENVIRONMENT
 from matc.runtime.envmap import texel_directions
 
 STUDIO_SIZE = (256, 128)        # width, height: 2:1, lat-long

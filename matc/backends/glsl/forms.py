@@ -15,7 +15,7 @@ from matc.backends.glsl.literals import const_value, vec3_literal
 from matc.backends.glsl.names import comment_text, function_name, layer_field
 from matc.backends.glsl.scene import Needs, usage_error
 from matc.diagnostics import MatcError, diag
-from matc.runtime.context import bake_directions
+from matc.ir.context import bake_directions
 from matc.ir.fragments import Program
 
 VERSIONS = ("330", "450")
@@ -43,9 +43,9 @@ SURFACE_MEMBERS = (
 
 
 def _scene(context):
-    """The context the uniforms' defaults come from (matc.runtime.context, numpy-free)."""
+    """The context the uniforms' defaults come from (matc.ir.context, numpy-free)."""
     if context is None:
-        from matc.runtime.context import BakeContext
+        from matc.ir.context import BakeContext
         context = BakeContext()
     return context
 
@@ -97,7 +97,7 @@ def emit_glsl(program: Program, *, version: str = "450", form: str = "functions"
     complete compute shader baking ``material``'s ``output``/``side`` into an
     rgba32f image) or ``points`` (a compute shader over a buffer of surfaces);
     the last two need GLSL 4.30.  ``material`` defaults to the first that has
-    the output.  ``context`` (a matc.runtime.context.BakeContext, default the default
+    the output.  ``context`` (a matc.ir.context.BakeContext, default the default
     one) gives the uniforms' initial values, the compute form's layer sources
     and which path each alternative takes; ``alternative`` ("a" or "b")
     overrides its choice for every alternative.  Raises MatcError (E901) for

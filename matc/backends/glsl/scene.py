@@ -60,7 +60,7 @@ def declare_uniform(needs: "Needs", name: str, gtype: str, meaning: str, value=N
 
 
 def light_uniforms(needs: "Needs", context):
-    from matc.runtime.context import normalize
+    from matc.ir.context import normalize
     if len(context.lights) > MAX_LIGHTS:
         raise usage_error(f"the GLSL interface holds {MAX_LIGHTS} lights; the context has {len(context.lights)}")
     lights = list(context.lights)
