@@ -768,6 +768,10 @@ def execute(case: Case, case_dir: Path) -> list:
                         check_stdout_controls=case.text_stdout)
     served = ("fixtures/fifo",) if case.reader == "cli" else ()      # its writer moves its times
     changed = [c for c in rs.touched(before, after, case.outputs + served) if not _bitmap_image(c, case)]
+    # an output folder (a build writes where its manifest says, inside the
+    # project) allows new files in it, never a change to an input there
+    changed += [f"changed input {f!r}" for f in case.files if f not in case.outputs
+                and before.get(f) != after.get(f) and any(f.startswith(o.rstrip("/") + "/") for o in case.outputs)]
     if changed:
         found.append(("touched", "; ".join(changed)[:300]))
     if again is not None:

@@ -179,7 +179,10 @@ def gen_config_case(rng: random.Random, index: int):
         argv, outputs = ["lint", "--fix", src], (src,)
     else:
         argv = ["build", f"proj/{name}", "-q", "-j", "1"]
-        outputs = ("proj/build", "proj/out")      # inside the project; nothing else
+        # a manifest may name any output and record inside the project (fuzz
+        # config #1032, seed 1: out = "\ufffd" puts the record at proj/); its
+        # inputs there must stay as they were (fuzz_all checks that)
+        outputs = ("proj",)
     if rng.random() < 0.3:
         argv += rng.choice((["--approx-error", rng.choice(("1e-300", "0", "nan", "9" * 400, "0.01", "-1"))],
                             ["--ignore", "W401"], ["--select", "ALL"], ["--isolated"], ["--fail-on", "never"]))

@@ -189,6 +189,11 @@ def test_a_failing_target_does_not_stop_the_others(tmp_path):
      "the record would overwrite the manifest"),
     ("[build]\nrecord = 'materials/alone.mat'\n[[build.target]]\nsources = ['materials/*.mat']\n", "matc.toml:2:1",
      "the record would overwrite the source materials/alone.mat"),
+    # fuzz config #3156 (seed 1): a NUL in 'record' was an internal ValueError
+    ("[build]\nrecord = \"r\\u0000x\"\n[[build.target]]\nsources = ['materials/*.mat']\n", "matc.toml:2:1",
+     "'record' holds the control character U+0000"),
+    ("[build]\n[[build.target]]\nsources = ['materials/*.mat']\nout = \"o/\\u001b[2J{material}.png\"\n",
+     "matc.toml:4:1", "'out' holds the control character U+001B"),
 ])
 def test_a_bad_manifest_is_e930_with_its_place_and_exit_2(tmp_path, manifest, where, says):
     lib = _library(tmp_path, manifest)

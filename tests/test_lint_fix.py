@@ -3,6 +3,7 @@ as the command line and the language server's code actions apply them."""
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -91,6 +92,31 @@ def test_cli_diff_changes_nothing_and_fix_rewrites(tmp_path):
     assert "fixed 6 findings" in r.stderr and "no findings" in r.stderr
     r = run("lint", "--diff", str(f))
     assert (r.returncode, r.stdout) == (0, "")
+
+
+@pytest.mark.parametrize("extra, shown", [
+    ('    a = animation("\x00")\n', False),         # fuzz fix #8059 (seed 1): a raw NUL reached stdout
+    ('    a = animation("\x1b[2J")\n', False),
+    ("", True),
+])
+def test_a_diff_holding_a_control_character_is_named_not_printed(tmp_path, extra, shown):
+    f = tmp_path / "m.mat"
+    f.write_bytes(('material m {\n    uv = geometry("map_vv", "map_v", "")\n' + extra
+                   + "    output color(front: uv)\n}\n").encode())
+    r = subprocess.run([sys.executable, "-m", "matc", "lint", "--diff", str(f)], capture_output=True,
+                       env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=120)
+    assert r.returncode == 1
+    assert not re.search(rb"[\x00-\x08\x0b-\x1f\x7f]", r.stdout), r.stdout
+    assert (b'+    uv = geometry("map_v", "map_v", "")' in r.stdout) == shown
+    assert (b"diff not shown: it holds the control character U+00" in r.stdout) == (not shown)
+
+
+def test_a_crlf_file_diffs_with_its_line_ends(tmp_path):
+    f = tmp_path / "m.mat"
+    f.write_bytes(b'material m {\r\n    uv = geometry("map_vv", "map_v", "")\r\n    output color(front: uv)\r\n}\r\n')
+    r = subprocess.run([sys.executable, "-m", "matc", "lint", "--diff", str(f)], capture_output=True,
+                       env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=120)
+    assert r.returncode == 1 and b'+    uv = geometry("map_v", "map_v", "")\r\n' in r.stdout
 
 
 def test_cli_fix_reports_what_is_left(tmp_path):

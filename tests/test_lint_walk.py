@@ -88,6 +88,25 @@ def test_symlinked_directories_are_not_followed(tree, tmp_path):
     assert got == ["a.MAT", "b.mat", "z.vml", "sub/c.json", "sub/f.mat", "sub/deeper/d.bin"]
 
 
+def test_a_tree_deeper_than_pythons_recursion_limit_is_walked(tmp_path):
+    # fuzz config #140 (seed 1): os.walk recursed once per level (Python 3.11),
+    # so 1,200 nested directories were an internal RecursionError
+    deep = tmp_path
+    for _ in range(1200):       # one level at a time: mkdir(parents=True) recurses too
+        deep = deep / "d"
+        deep.mkdir()
+    write(deep / "m.mat")
+    write(tmp_path / "a.mat")
+    found = walk_dir(str(tmp_path), Configs(Overrides()), errors := [])
+    assert errors == []
+    assert [Path(p).name for p in found] == ["a.mat", "m.mat"]
+    assert len(Path(found[1]).relative_to(tmp_path).parts) == 1201
+    (deep / "m.mat").unlink()
+    while deep != tmp_path:     # shutil.rmtree (pytest's clean-up) recurses once per level as well
+        deep.rmdir()
+        deep = deep.parent
+
+
 def test_lint_a_directory(tmp_path):
     write(tmp_path / "p" / "a.mat", WARNED)
     write(tmp_path / "p" / "q" / "b.mat")

@@ -226,8 +226,9 @@ def expand(build: dict, text: str, path: str) -> Manifest:
         bad(problem, "out")
         default_out = None
     record = build.get("record", str(Path(_static_prefix(default_out or DEFAULT_OUT)) / ".matc-build.json"))
-    if not isinstance(record, str) or not record:
-        bad("'record' must be a path", "record")
+    if not isinstance(record, str) or not record or _control_char(record):
+        bad(f"'record' holds the control character {_control_char(record)}; a path here may not"
+            if isinstance(record, str) and _control_char(record) else "'record' must be a path", "record")
         record = ".matc-build.json"
     for key in build:
         if key not in ("out", "record", "target"):
@@ -260,10 +261,20 @@ def _pattern_problem(out) -> Optional[str]:
     """Why ``out`` is not an output pattern, or None."""
     if not isinstance(out, str) or not out:
         return "'out' must be a path pattern"
+    if _control_char(out):
+        return f"'out' holds the control character {_control_char(out)}; a path here may not"
     unknown = set(re.findall(r"\{[^}]*\}", out)) - FIELDS
     if unknown:
         return f"'out' has unknown fields {', '.join(sorted(unknown))} (known: {', '.join(sorted(FIELDS))})"
     return None
+
+
+def _control_char(path: str) -> Optional[str]:
+    """The first control character of ``path`` as U+XXXX, or None: a NUL cannot
+    be in a file name at all, and an escape or a newline in an output name is a
+    trap for every terminal and script that lists the folder."""
+    hit = re.search(r"[\x00-\x1f\x7f-\x9f]", path)
+    return f"U+{ord(hit.group()):04X}" if hit else None
 
 
 def _describe(t: Target) -> str:

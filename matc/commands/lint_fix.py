@@ -24,6 +24,24 @@ from matc.system.inputs import UTF8_BOM, ReadError, Source, decode_text, read_so
 
 
 _IMPORT = re.compile(r"^[ \t]*import\b", re.M)
+# What a terminal acts on: C0 but tab (a CR only where a CRLF line ends), DEL, C1.
+_CONTROL = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f-\x9f]|\r(?!\n)")
+
+
+def _print_diff(path: str, text: str, new: str) -> None:
+    """A unified diff of one fix on standard output, or, when a line of it
+    holds a control character, a line saying so (as git says "Binary files
+    differ"): a patch cannot be shown with the character escaped and still
+    apply, and raw it would reach the terminal (README "Exit status")."""
+    lines = list(difflib.unified_diff(text.splitlines(True), new.splitlines(True),
+                                      display_path(path), f"{display_path(path)} (fixed)"))
+    bad = next((m for line in lines[2:] if (m := _CONTROL.search(line))), None)
+    if bad is None:
+        sys.stdout.writelines(lines)
+        return
+    sys.stdout.write(f"--- {display_path(path)}\n+++ {display_path(path)} (fixed)\n"
+                     f"@@ diff not shown: it holds the control character U+{ord(bad.group()[0]):04X}; "
+                     f"matc lint --fix applies it @@\n")
 
 
 def _lint_text(path: str, input_format, overrides: Overrides):
@@ -87,8 +105,7 @@ def fix_files(files, *, show_diff: bool, input_format=None, overrides: Overrides
             continue
         changed = True
         if show_diff:
-            sys.stdout.writelines(difflib.unified_diff(text.splitlines(True), new.splitlines(True),
-                                                       path, f"{path} (fixed)"))
+            _print_diff(path, text, new)
             continue
         from matc.commands.common import write_file
         try:

@@ -35,15 +35,11 @@ def expand_inputs(inputs, configs: Configs) -> tuple[list, list]:
 
 
 def walk_dir(top: str, configs: Configs, errors: list) -> list[str]:
-    def unreadable(e: OSError) -> None:
-        errors.append(diag("E112", f"cannot list directory {display_path(e.filename)}: {e.strerror or e}"))
-
     found = []
-    for d, dirs, files in os.walk(top, onerror=unreadable, followlinks=False):
+    for d, dirs, files in _walk(top, errors):
         settings = configs.for_dir(os.path.abspath(d))
-        dirs[:] = sorted(x for x in dirs if not x.startswith(".") and not os.path.islink(os.path.join(d, x))
-                         and not settings.excluded(os.path.join(d, x)))
-        for name in sorted(files):
+        dirs[:] = [x for x in dirs if not x.startswith(".") and not settings.excluded(os.path.join(d, x))]
+        for name in files:
             path = os.path.normpath(os.path.join(d, name))
             if (name.startswith(".") or os.path.splitext(name)[1].lower() not in WALKED_SUFFIXES
                     or settings.excluded(path)):
@@ -54,3 +50,30 @@ def walk_dir(top: str, configs: Configs, errors: list) -> list[str]:
             else:
                 found.append(path)
     return found
+
+
+def _walk(top: str, errors: list):
+    """os.walk's top-down order (names sorted, links to directories not
+    followed) without its recursion: on Python 3.11 os.walk recurses once per
+    level, so a tree 1,000 directories deep was an internal RecursionError.
+    The caller may prune ``dirs`` in place, as with os.walk."""
+    stack = [top]
+    while stack:
+        d = stack.pop()
+        try:
+            with os.scandir(d) as it:
+                entries = sorted(it, key=lambda e: e.name)
+        except OSError as e:
+            errors.append(diag("E112", f"cannot list directory {display_path(d)}: {e.strerror or e}"))
+            continue
+        dirs, files = [], []
+        for e in entries:
+            try:
+                if e.is_symlink() and e.is_dir():
+                    continue            # a link to a directory is not followed
+                is_dir = e.is_dir(follow_symlinks=False)
+            except OSError:
+                is_dir = False
+            (dirs if is_dir else files).append(e.name)
+        yield d, dirs, files
+        stack.extend(os.path.join(d, x) for x in reversed(dirs))
