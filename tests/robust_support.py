@@ -44,7 +44,8 @@ CAPTURE_BYTES = 1 << 20
 STATUSES = (0, 1, 2)
 
 _SGR = re.compile(rb"\x1b\[[0-9;]*m")          # --color always: the only escape matc may print
-_RAW_CONTROL = re.compile(rb"[\x00-\x08\x0b-\x1f\x7f]|\xc2[\x80-\x9f]")  # C0 but \t \n, DEL, C1
+# C0 but \t \n (and the CR of a CRLF line end: lint --diff of a CRLF file), DEL, C1
+_RAW_CONTROL = re.compile(rb"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]|\r(?!\n)|\xc2[\x80-\x9f]")
 
 
 def output_bound(input_bytes: int) -> int:
