@@ -379,3 +379,213 @@ def test_the_recorded_command_writes_the_same_bytes(tmp_path):
     r = matc(*argv[1:], cwd=lib)
     assert r.returncode == 0, r.stderr
     assert (lib / "again.exr").read_bytes() == (lib / "out/uses/uses_color_8x4.exr").read_bytes()
+
+
+# --------------------------------------------------------------------------- targets of every kind matc bake makes
+
+SETS = """\
+[build]
+out = "out/{stem}/{material}_{map}_{size}.{ext}"
+
+[[build.target]]                    # maps only a set defines, one file each
+sources = ["materials/bumpy.mat", "materials/ridged.mat"]
+maps = ["albedo", "normal", "height"]
+sizes = ["8"]
+formats = ["png"]
+samples = 1
+
+[[build.target]]                    # a texture set: one evaluation, a file per map
+sources = ["materials/bumpy.mat", "materials/ridged.mat"]
+set = true
+maps = ["albedo", "normal", "height", "color"]
+out = "sets/{material}/{map}.{ext}"
+sizes = ["8"]
+samples = 1
+
+[[build.target]]                    # glTF: the maps it is made of, and the asset
+sources = ["materials/*.mat"]
+gltf = "pkg/{material}.gltf"
+out = "pkg/{material}_{map}.{ext}"
+sizes = ["8"]
+samples = 1
+
+[[build.target]]
+sources = ["materials/*.mat"]
+mtlx = "mtlx/{material}.mtlx"
+out = "mtlx/{material}_{map}.{ext}"
+sizes = ["8"]
+samples = 1
+normal_convention = "opengl"
+"""
+
+
+def _set_library(tmp_path: Path, manifest: str = SETS) -> Path:
+    lib = tmp_path / "lib"
+    (lib / "materials").mkdir(parents=True)
+    (lib / "materials" / "shared.mat").write_text("fn tint(x) = x * rgb(0.8, 0.6, 0.4)\n")
+    (lib / "materials" / "bumpy.mat").write_text(
+        'material bumpy {\n    output color(front: noise(perlin, geometry("map_u")) * rgb(0.8, 0.6, 0.4))\n'
+        '    output displacement(front: noise(perlin, geometry("map_v")) * 0.02)\n}\n')
+    (lib / "materials" / "ridged.mat").write_text(
+        'import "shared.mat"\nmaterial ridged {\n    output color(front: tint(noise(perlin, geometry("map_v"))))\n'
+        '    output displacement(front: noise(perlin, geometry("map_u")) * 0.05)\n}\n')
+    (lib / "materials" / "flat.mat").write_text("material flat {\n    output color(front: rgb(0.1, 0.2, 0.3))\n}\n")
+    (lib / "matc.toml").write_text(manifest)
+    return lib
+
+
+def _files(lib: Path, *folders) -> dict:
+    return {str(p.relative_to(lib)): p.read_bytes() for d in folders for p in sorted((lib / d).rglob("*"))
+            if p.is_file()}
+
+
+MAP_FILES = [f"out/{m}/{m}_{k}_8x8.png" for m in ("bumpy", "ridged") for k in ("albedo", "normal", "height")]
+SET_FILES = [f"sets/{m}/{k}.exr" for m in ("bumpy", "ridged") for k in ("albedo", "normal", "height", "color")]
+GLTF_FILES = ([f"pkg/{m}.gltf" for m in ("bumpy", "flat", "ridged")] + ["pkg/flat_albedo.png"]
+              + [f"pkg/{m}_{k}.png" for m in ("bumpy", "ridged") for k in ("albedo", "normal")])
+MTLX_FILES = ([f"mtlx/{m}.mtlx" for m in ("bumpy", "flat", "ridged")] + ["mtlx/flat_albedo.exr"]
+              + [f"mtlx/{m}_{k}.exr" for m in ("bumpy", "ridged") for k in ("albedo", "normal", "height")])
+
+
+def test_maps_sets_and_packages_are_targets_made_incrementally(tmp_path):
+    """albedo, normal and height (E701 before: a target took only output
+    labels), a texture set, glTF and MaterialX packages: built, then skipped,
+    then remade exactly where an input changed."""
+    lib = _set_library(tmp_path)
+    res = build(str(lib / "matc.toml"), jobs=1)
+    assert res.exit_status() == 0, [m.report for m in res.made]
+    # a target per single map, per set, per package (the maps it is made of with it)
+    assert len(res.made) == 6 + 2 + 3 + 3
+    assert sorted(_files(lib, "out", "sets", "pkg", "mtlx")) == sorted(
+        [*MAP_FILES, *SET_FILES, *GLTF_FILES, *MTLX_FILES, "out/.matc-build.json"])
+    rec = json.loads((lib / "out" / ".matc-build.json").read_text())
+    entry = rec["outputs"]["pkg/bumpy.gltf"]
+    assert entry["outputs"] == ["pkg/bumpy.gltf", "pkg/bumpy_albedo.png", "pkg/bumpy_normal.png"]
+    assert entry["command"] == ("matc bake materials/bumpy.mat -o 'pkg/bumpy_{map}.png' --map albedo --map normal "
+                                "--gltf pkg/bumpy.gltf --size 8x8 --material bumpy --samples 1")
+    assert set(rec["outputs"]["sets/ridged/albedo.exr"]["inputs"]) == {"materials/ridged.mat",
+                                                                        "materials/shared.mat"}
+    before = _files(lib, "out", "sets", "pkg", "mtlx")
+    again = build(str(lib / "matc.toml"), jobs=1)
+    assert again.made == [] and len(again.fresh) == 14 and _files(lib, "out", "sets", "pkg", "mtlx") == before
+    # what ridged imports changed: its 3 maps, its set and its 2 packages, nothing else
+    (lib / "materials" / "shared.mat").write_text("fn tint(x) = x * rgb(0.2, 0.6, 0.4)\n")
+    res = build(str(lib / "matc.toml"), jobs=1)
+    assert res.exit_status() == 0 and len(res.fresh) == 8
+    assert sorted(m.out for m in res.made) == sorted(
+        [*(f"out/ridged/ridged_{k}_8x8.png" for k in ("albedo", "normal", "height")), "sets/ridged/albedo.exr",
+         "pkg/ridged.gltf", "mtlx/ridged.mtlx"])
+    changed = {k for k, v in _files(lib, "out", "sets", "pkg", "mtlx").items() if before[k] != v} - {
+        "out/.matc-build.json"}
+    assert changed and all("ridged" in k for k in changed)
+    # a file of a set that went missing remakes the set
+    (lib / "mtlx" / "flat_albedo.exr").unlink()
+    plan = build(str(lib / "matc.toml"), dry_run=True)
+    assert [(t.out, why) for t, why in plan.planned] == [
+        ("mtlx/flat.mtlx", "its output mtlx/flat_albedo.exr is missing")]
+
+
+@pytest.mark.slow
+def test_a_built_set_and_package_are_what_their_recorded_matc_bake_writes(tmp_path):
+    import shlex
+    lib = _set_library(tmp_path)
+    assert build(str(lib / "matc.toml"), jobs=1).exit_status() == 0
+    rec = json.loads((lib / "out" / ".matc-build.json").read_text())
+    by_hand = _set_library(tmp_path / "by_hand")
+    for key in ("sets/bumpy/albedo.exr", "pkg/ridged.gltf", "mtlx/bumpy.mtlx", "out/bumpy/bumpy_normal_8x8.png"):
+        entry = rec["outputs"][key]
+        for path in entry["outputs"]:
+            (by_hand / path).parent.mkdir(parents=True, exist_ok=True)
+        r = matc(*shlex.split(entry["command"])[1:], cwd=by_hand)
+        assert r.returncode == 0, r.stderr
+        for path in entry["outputs"]:
+            assert (by_hand / path).read_bytes() == (lib / path).read_bytes(), path
+
+
+def test_built_packages_validate(tmp_path):
+    """The MaterialX documents pass MaterialX's validate(); the glTF assets the
+    Khronos validator (where node and gltf-validator are installed)."""
+    from test_packages import _validated
+    lib = _set_library(tmp_path)
+    assert build(str(lib / "matc.toml"), jobs=1).exit_status() == 0
+    for name in ("bumpy", "flat"):
+        doc, (ok, message) = _validated(lib / "mtlx" / f"{name}.mtlx")
+        assert ok, message
+    text = (lib / "mtlx" / "bumpy.mtlx").read_text()
+    assert all(f"bumpy_{k}.exr" in text for k in ("albedo", "normal", "height"))
+
+
+@pytest.mark.node
+def test_built_gltf_packages_pass_the_khronos_validator(tmp_path):
+    from test_packages import _clean, _validator_report
+    lib = _set_library(tmp_path)
+    assert build(str(lib / "matc.toml"), jobs=1).exit_status() == 0
+    for name in ("bumpy", "flat"):
+        _clean(_validator_report(lib / "pkg" / f"{name}.gltf"))
+
+
+@pytest.mark.parametrize("extra, says", [
+    # a set's map over a single map's file
+    ('[[build.target]]\nsources = ["materials/bumpy.mat"]\nmaps = ["albedo"]\nout = "sets/{material}/{map}.exr"\n'
+     'sizes = ["8"]\n', "two targets write sets/bumpy/albedo.exr"),
+    # a package over a map of another target
+    ('[[build.target]]\nsources = ["materials/flat.mat"]\nmtlx = "pkg/{material}.gltf"\nout = "m/{map}.exr"\n',
+     "'mtlx' must name a .mtlx file"),
+    ('[[build.target]]\nsources = ["materials/bumpy.mat"]\nmtlx = "pkg/bumpy_normal.mtlx"\nout = "m/{map}.exr"\n'
+     'maps = ["color"]\n[[build.target]]\nsources = ["materials/bumpy.mat"]\nmaps = ["normal"]\n'
+     'out = "pkg/bumpy_normal.mtlx"\n', "two targets write pkg/bumpy_normal.mtlx"),
+    # a set whose maps would share one file
+    ('[[build.target]]\nsources = ["materials/bumpy.mat"]\nset = true\nmaps = ["albedo", "normal"]\n'
+     'out = "one/{material}.png"\n', "two targets write one/bumpy.png"),
+])
+def test_two_targets_writing_one_file_are_refused_before_anything_is_written(tmp_path, extra, says):
+    lib = _set_library(tmp_path, SETS + extra)
+    r = matc("build", cwd=lib)
+    err = r.stderr.decode()
+    assert r.returncode == 2 and "E930" in err and says in err and "matc.toml:" in err, err
+    assert sorted(p.name for p in lib.iterdir()) == ["matc.toml", "materials"]
+
+
+@pytest.mark.parametrize("fields, says", [
+    ({"gltf": "../../escaped/{material}.gltf"}, "outside the project"),
+    ({"mtlx": "ABS/{material}.mtlx"}, "outside the project"),
+    ({"mtlx": "link/{material}.mtlx"}, "outside the project"),
+    ({"gltf": "p/{material}.gltf", "out": "link/{material}_{map}.{ext}"}, "outside the project"),
+    ({"gltf": "p/{material}.gltf", "formats": ["exr"]}, "a glTF package's images are PNG"),
+    ({"gltf": "p/{material}_{map}.gltf"}, "may not hold {map}"),
+    ({"mtlx": "p/{colour}.mtlx"}, "'mtlx' has unknown fields {colour}"),
+    ({"set": "yes"}, "'set' must be true or false"),
+    ({"set": True, "shrink_constant": True}, "'shrink_constant' writes a single map"),
+    ({"maps": ["normal"], "normal_convention": "up"}, "'normal_convention' is 'up'; one of opengl, directx"),
+])
+def test_a_bad_set_or_package_target_is_e930_and_writes_nothing(tmp_path, fields, says):
+    outside = tmp_path / "escaped"
+    outside.mkdir()
+    target = {"sources": ["materials/bumpy.mat"], "sizes": ["4"], **fields}
+    text = "[build]\n[[build.target]]\n" + "".join(
+        f"{k} = {json.dumps(v).replace('ABS', str(outside))}\n" for k, v in target.items())
+    lib = _set_library(tmp_path / "a", text)
+    (lib / "link").symlink_to(outside, target_is_directory=True)
+    r = matc("build", cwd=lib)
+    err = r.stderr.decode()
+    assert r.returncode == 2 and "E930" in err and says in err and "matc.toml:" in err, err
+    assert list(outside.iterdir()) == [] and sorted(p.name for p in lib.iterdir()) == ["link", "matc.toml",
+                                                                                          "materials"]
+
+
+def test_outputs_that_are_one_file_by_a_hard_link_are_refused_by_the_output_guard(tmp_path):
+    """Two names of one file: not the same path even with links resolved, so
+    the one output guard of the run (atomic.guard_outputs) refuses them."""
+    lib = _set_library(tmp_path, "[build]\n[[build.target]]\nsources = ['materials/bumpy.mat']\n"
+                                 "gltf = 'pkg/{material}.gltf'\nout = 'pkg/{material}_{map}.{ext}'\nsizes = ['4']\n"
+                                 "[[build.target]]\nsources = ['materials/flat.mat']\nout = 'other/{material}.png'\n"
+                                 "sizes = ['4']\n")
+    (lib / "pkg").mkdir()
+    (lib / "other").mkdir()
+    (lib / "pkg" / "bumpy_normal.png").write_bytes(b"old")
+    os.link(lib / "pkg" / "bumpy_normal.png", lib / "other" / "flat.png")
+    r = matc("build", cwd=lib)
+    err = r.stderr.decode()
+    assert r.returncode == 2 and "E900" in err and "same file as" in err, err
+    assert (lib / "pkg" / "bumpy_normal.png").read_bytes() == b"old"
+    assert sorted(p.name for p in (lib / "pkg").iterdir()) == ["bumpy_normal.png"]

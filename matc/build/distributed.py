@@ -14,6 +14,13 @@ band that raises fails its target only.
 
 The file is written by the same code as a local bake (bake_to_file, given
 the bands), so a distributed build is byte for byte a local one.
+
+A texture set (and its packages) is one task instead: a worker bakes it
+whole, as a local build would (matc.build.run.run_bake), into a scratch
+folder of its own, and sends the files' bytes back; the client writes them,
+every file of the set renamed into place only when all are complete.  Such a
+worker reads the project's files at the paths the client names (a shared
+file system, as a render farm has); a single map's worker needs none.
 """
 from __future__ import annotations
 
@@ -22,6 +29,7 @@ import dataclasses
 import logging
 import os
 import re
+import threading
 import time
 from collections import deque
 from typing import Callable, Optional
@@ -29,9 +37,10 @@ from typing import Callable, Optional
 import numpy as np
 
 from matc.build import WORKER_WAIT_S
-from matc.build.local import Made, bake_request, target_inputs
+from matc.build.local import Made, make_folders, target_inputs
 from matc.build.manifest import Target, in_root
 from matc.build.record import file_hash
+from matc.build.run import run_bake, scratch_place
 from matc.diagnostics import MatcError, diag
 from matc.display import display
 
@@ -42,6 +51,7 @@ POLL_S = 1.0                    # how often a wait looks at the cluster's worker
 #: tcp:// or tls://, a host name, IPv4 address or bracketed IPv6 address, a port.
 _ADDRESS = re.compile(r"(tcp|tls)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9](?:[A-Za-z0-9.-]*[A-Za-z0-9])?):(\d{1,5})")
 
+WHOLE = "whole"                 # in flight: a texture set's one task, not a band of rows
 _started: dict = {}             # on a worker: the engines started for recent jobs (job key -> engine)
 
 
@@ -79,26 +89,63 @@ class _Target:
     bands: list = dataclasses.field(default_factory=list)
     inputs: dict = dataclasses.field(default_factory=dict)
     report: str = ""
+    whole: object = None            # a texture set's one task: bake_whole's future
+
+
+_IN_CWD = threading.Lock()      # on a worker: one whole target at a time in the client's folder
+
+
+def bake_whole(target: Target, root: str, cwd: str) -> tuple:
+    """On a worker: (Made, {path: bytes} of every file of ``target``), baked
+    whole into a scratch folder.  Paths are named from the client's folder
+    ``cwd`` where this worker has it (so what the files record of their
+    inputs is what a local build's record), else from ``root`` made absolute."""
+    import tempfile
+    from pathlib import Path
+    from matc.report import format_text
+    with _IN_CWD:
+        here = os.getcwd()
+        moved = cwd != here and os.path.isdir(cwd)
+        if not moved and cwd != here:
+            root = os.path.join(cwd, root)
+        try:
+            if moved:
+                os.chdir(cwd)
+            with tempfile.TemporaryDirectory(prefix="matc-build-") as scratch:
+                place = scratch_place(scratch)
+                known = {p: file_hash(in_root(root, p)) for p in target.files()}
+                make_folders(target, root, place)
+                ran = run_bake(target, root, place=place)
+                made = Made(target.out, ran.status, format_text(ran.diagnostics),
+                            target_inputs(target, root, known, ran.imports, ran.bitmaps))
+                files = {p: Path(place(in_root(root, p))).read_bytes() for p in target.paths} if ran.status == 0 \
+                    else {}
+                return made, files
+        except Exception as e:      # a target that breaks fails alone (and says how)
+            return Made(target.out, 2, f"matc build: {target.out}: {type(e).__name__}: {e}\n"), {}
+        finally:
+            if moved:
+                os.chdir(here)
 
 
 def _prepare(t: Target, root: str, client) -> _Target:
-    """Compile ``t`` here and send its job to the cluster (or say why it cannot bake)."""
+    """Compile ``t`` here and send its job to the cluster (or say why it
+    cannot bake); a texture set goes to the cluster whole."""
     from matc.report import format_text
     from matc.runtime.bake import band_rows, resolve_engine
-    from matc.runtime.render import prepare_bake
     st = _Target(t)
+    if t.is_set:
+        st.whole = client.submit(bake_whole, t, root, os.getcwd(), pure=False)
+        return st
     try:
         known = {p: file_hash(in_root(root, p)) for p in t.files()}
-        out = in_root(root, t.out)
-        settings, context = bake_request(t, root)
-        got, job = prepare_bake(in_root(root, t.source), out, settings=settings, material=t.material,
-                                context=context)
-        st.report = format_text(got.diagnostics)
-        st.inputs = target_inputs(t, root, known, got.imports, got.shipped_bitmaps)
-        if job is None:
-            st.made = Made(t.out, got.exit_status() or 1, st.report)
+        ran = run_bake(t, root, prepare=True)
+        st.report = format_text(ran.diagnostics)
+        st.inputs = target_inputs(t, root, known, ran.imports, ran.bitmaps)
+        if ran.job is None:
+            st.made = Made(t.out, ran.status, st.report)
             return st
-        st.job = job
+        job = st.job = ran.job
         st.engine, _ = resolve_engine(job.settings, job.material)
         st.key = f"{t.out}:{job.source_sha256}"
         # A task that gives the job, not scattered data: when the worker that
@@ -241,6 +288,9 @@ def _run(targets, root, cluster: _Cluster, window: int, on_made) -> None:
             if st.made is not None:
                 yield (st, None, None)
                 continue
+            if st.whole is not None:
+                yield (st, WHOLE, st.whole)
+                continue
             for rows in st.bands:
                 yield (st, rows, client.submit(bake_band, st.job_ref, st.engine, st.key, rows, pure=False))
 
@@ -248,12 +298,44 @@ def _run(targets, root, cluster: _Cluster, window: int, on_made) -> None:
     top_up()
     while inflight:
         st, rows, fut = inflight[0]
-        if rows is None:
+        if rows is None or rows is WHOLE:
             inflight.popleft()
-            on_made(st.made)
+            on_made(st.made if rows is None else _write_whole(st, root, cluster))
             top_up()
             continue
         on_made(_write(st, inflight, top_up, root, cluster))
+
+
+def _write_whole(st: _Target, root: str, cluster: _Cluster) -> Made:
+    """Write the files a worker baked of a texture set: each to a temporary
+    file, all renamed into place only when every one is complete."""
+    from matc.system.atomic import atomic_path
+    try:
+        made, files = cluster.result(st.whole)
+    except _NoWorkers:
+        raise
+    except Exception as e:          # the task raised on its worker: this target fails, the others go on
+        return Made(st.target.out, 2, f"matc build: {st.target.out}: the set failed on the cluster: "
+                                      f"{type(e).__name__}: {e}\n")
+    finally:
+        st.whole.release()
+    if made.status != 0:
+        return made
+    from matc.report import format_text
+    try:
+        with contextlib.ExitStack() as stack:
+            for rel, data in files.items():
+                path = in_root(root, rel)
+                os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+                # a name made of the manifest's patterns: a link there is replaced
+                tmp = stack.enter_context(atomic_path(path, follow_links=False))
+                with open(tmp, "wb") as f:
+                    f.write(data)
+    except MatcError as e:
+        return Made(st.target.out, 2, made.report + format_text(e.diagnostics))
+    except OSError as e:
+        return Made(st.target.out, 2, made.report + f"matc build: {st.target.out}: {e}\n")
+    return made
 
 
 def _write(st: _Target, inflight: deque, top_up, root: str, cluster: _Cluster) -> Made:

@@ -1,4 +1,4 @@
-"""Make targets: one target is one ``matc bake`` (matc.runtime.render.bake_texture),
+"""Make targets: one target is one ``matc bake`` (through matc.build.run.run_bake),
 run in a pool of processes on this machine, or on a Dask cluster
 (matc.build.distributed).  A failing target never stops the others."""
 from __future__ import annotations
@@ -11,6 +11,7 @@ from typing import Callable, Optional
 
 from matc.build.manifest import Target, in_root
 from matc.build.record import file_hash
+from matc.build.run import bake_request, run_bake  # noqa: F401  (bake_request: matc.build.local's, before)
 
 
 @dataclass(frozen=True)
@@ -34,29 +35,6 @@ def _relative(root: str, path: str) -> str:
     return real
 
 
-def bake_request(target: Target, root: str):
-    """matc.api.bake_texture's arguments for ``target``, paths made absolute."""
-    from matc.runtime.bake import BakeSettings
-    from matc.runtime.image_files import pixel_type_for
-    from matc.runtime.render import ContextOptions
-    o = dict(target.options)
-    settings = BakeSettings(output=target.map, side=o.get("side", "front"), width=target.width,
-                            height=target.height, samples=o.get("samples", "auto"),
-                            precision=o.get("precision", "float32"),
-                            format=pixel_type_for(target.out, o.get("format")),     # EXR's, not PNG's
-                            engine=o.get("engine", "auto"), shrink_constant=o.get("shrink_constant", False))
-    env = o.get("environment")
-    if env and env.startswith("image:"):
-        env = "image:" + in_root(root, env[len("image:"):])
-    context = ContextOptions(scene=in_root(root, o["scene"]) if o.get("scene") else None,
-                             layers=tuple(o.get("layers", ())),
-                             bitmaps=tuple(f"{k}={in_root(root, v)}" for k, _, v in
-                                           (b.partition("=") for b in o.get("bitmaps", ()))),
-                             lights=tuple(o.get("lights", ())), environment=env, time=o.get("time"),
-                             alternative=o.get("alternative"))
-    return settings, context
-
-
 def target_inputs(target: Target, root: str, known: dict, imports, bitmaps) -> dict:
     """What the record keeps of a bake's inputs (relative path -> sha256 or
     MISSING): ``known`` (target.files(), hashed before the bake), the files its
@@ -71,19 +49,21 @@ def target_inputs(target: Target, root: str, known: dict, imports, bitmaps) -> d
 
 def make_target(target: Target, root: str) -> Made:
     """Bake ``target`` (in whatever process this runs); never raises."""
-    from matc import api
     from matc.report import format_text
     try:
         known = {p: file_hash(in_root(root, p)) for p in target.files()}
-        out = in_root(root, target.out)
-        os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
-        settings, context = bake_request(target, root)
-        res = api.bake_texture(in_root(root, target.source), out, settings=settings, material=target.material,
-                               context=context, follow_links=False)     # a name made of the manifest's out
-        inputs = target_inputs(target, root, known, res.imports, res.shipped_bitmaps)
-        return Made(target.out, res.exit_status(), format_text(res.diagnostics), inputs)
+        make_folders(target, root)
+        ran = run_bake(target, root)
+        inputs = target_inputs(target, root, known, ran.imports, ran.bitmaps)
+        return Made(target.out, ran.status, format_text(ran.diagnostics), inputs)
     except Exception as e:          # a target that breaks fails alone (and says how)
         return Made(target.out, 2, f"matc build: {target.out}: {type(e).__name__}: {e}\n")
+
+
+def make_folders(target: Target, root: str, place=lambda p: p) -> None:
+    """The folders of every file ``target`` writes (put where ``place`` says)."""
+    for path in target.paths:
+        os.makedirs(os.path.dirname(place(in_root(root, path))) or ".", exist_ok=True)
 
 
 class Progress:

@@ -6,14 +6,20 @@ pyproject.toml), expanded into targets.
     [[build.target]]
     sources = ["materials/*.mat"]            # globs, relative to the manifest
     materials = ["*"]                        # names, or "*" for every one
-    maps = ["color", "displacement"]         # output labels
+    maps = ["color", "displacement"]         # output labels, or albedo, normal, height, reflection
     sizes = ["1024", "2048x1024"]
     formats = ["exr"]                        # exr, png, tif, tiff or tx
     samples = 4                              # and every other matc bake option
 
 Every product of sources x materials x maps x sizes x formats is a target
-with its own output file.  Problems are diagnostics E930 with the manifest's
-line and column where the TOML says where (a bad key, a bad value)."""
+with its own output file.  With ``set = true``, or a ``gltf``/``mtlx``
+package pattern, the maps of one source x material x size x format are one
+target instead: a texture set, every map from one evaluation (matc bake
+--map), and its packages (matc bake --gltf/--mtlx), written whole or not at
+all.  A map only a set defines (albedo, normal, height, reflection) is a
+texture set of that one map.  Problems are diagnostics E930 with the
+manifest's line and column where the TOML says where (a bad key, a bad
+value)."""
 from __future__ import annotations
 
 import dataclasses
@@ -44,10 +50,22 @@ OPTIONS = {
     "time": (float, None),
     "alternative": (str, None),
     "shrink_constant": (bool, False),
+    "tileable": (bool, False),
+    "normal_strength": (float, 1.0),    # texture-set maps (matc bake --normal-strength...)
+    "normal_convention": (str, "opengl"),
+    "height_range": (str, "normalized"),
 }
 AXES = ("sources", "materials", "maps", "sizes", "formats")
 CHOICES = {"precision": ("float32", "float64"), "format": ("half", "float"), "side": ("front", "back"),
-           "alternative": ("a", "b")}
+           "alternative": ("a", "b"), "normal_convention": ("opengl", "directx"),
+           "height_range": ("normalized", "absolute")}
+#: The maps only a texture set makes (matc.runtime.maps.DEFINED_MAPS but
+#: color, which a target bakes as its label, byte for byte as before).
+SET_MAPS = ("albedo", "normal", "height", "reflection")
+#: A target's package keys -> the file names each may have (matc bake --gltf, --mtlx).
+PACKAGES = {"gltf": (".gltf", ".glb"), "mtlx": (".mtlx",)}
+#: What a set target's options mean only for sets; shrink_constant only for a single map.
+SET_ONLY = ("normal_strength", "normal_convention", "height_range")
 FIELDS = {"{stem}", "{material}", "{map}", "{size}", "{ext}", "{samples}", "{precision}", "{format}"}
 DEFAULT_OUT = "build/{stem}/{material}_{map}_{size}.{ext}"
 MAX_TARGETS = 100_000
@@ -55,21 +73,43 @@ MAX_TARGETS = 100_000
 
 @dataclass(frozen=True)
 class Target:
-    """One output file and everything that decides its bytes."""
-    out: str                    # path, relative to the manifest's folder
+    """One bake and everything that decides its bytes: a single output label
+    to one file, or (``wanted``) a texture set, a file per map, and its
+    packages.  A set's map files are ``pattern`` with {map} filled in
+    (resolve_materials, which also adds the maps its packages are made of)."""
+    out: str                    # path, relative to the manifest's folder (a set's: its first file)
     source: str                 # path, relative to the manifest's folder
     material: Optional[str]     # None: the source's only material
-    map: str                    # the output label baked
+    map: str                    # the output label baked (a set's maps, joined by ",")
     width: int
     height: int
     options: tuple              # sorted (name, value) of OPTIONS, values JSON-able
     span: Optional[Span] = field(default=None, compare=False)   # its 'out' in the manifest
+    wanted: tuple = ()          # a texture set: the maps asked for; () a single label
+    pattern: str = ""           # a set's map files: 'out' with every field but {map} filled in
+    set_maps: tuple = ()        # a set's ((map, path), ...) in the order baked, packages' maps included
+    packages: tuple = ()        # ((kind, path), ...): "gltf" and "mtlx" packages of the set
+
+    @property
+    def is_set(self) -> bool:
+        return bool(self.wanted or self.packages)
+
+    @property
+    def paths(self) -> tuple:
+        """Every file this target writes, its key (``out``) first."""
+        if not self.is_set:
+            return (self.out,)
+        # (not made unique: two maps of a set on one file are refused, check_outputs)
+        return (*(p for _, p in self.packages), *(p for _, p in self.set_maps))
 
     @property
     def settings(self) -> dict:
         """Everything but the inputs that decides the output (hashed into the record)."""
-        return {"source": self.source, "material": self.material, "map": self.map,
-                "width": self.width, "height": self.height, **dict(self.options)}
+        got = {"source": self.source, "material": self.material, "map": self.map,
+               "width": self.width, "height": self.height, **dict(self.options)}
+        if self.is_set:         # (a single label's keys stay as they were: its record entries stay valid)
+            got.update(maps=[[m, p] for m, p in self.set_maps], packages=[[k, p] for k, p in self.packages])
+        return got
 
     def option(self, name):
         return dict(self.options).get(name, OPTIONS[name][1])
@@ -126,7 +166,7 @@ def check_outputs(targets, root: str, record: str, record_span: Optional[Span] =
         seen[os.path.normcase(os.path.realpath(manifest))] = ("the manifest", manifest)
     where = "the project directory" + (" and --allow-output-dir" if allow else "")
     for what, path, span in [("the record", record, record_span),
-                             *((_describe(t), t.out, t.span) for t in targets)]:
+                             *((_describe(t, p), p, t.span) for t in targets for p in t.paths)]:
         real = os.path.realpath(in_root(root, path))
         if not any(_inside(real, f) for f in folders):
             problems.append(diag("E930", f"{what} would write {display_path(path)}, outside {where} "
@@ -266,8 +306,12 @@ def _pattern_problem(out) -> Optional[str]:
     return None
 
 
-def _describe(t: Target) -> str:
-    return f"{t.source}:{t.material or '*'} {t.map} {t.width}x{t.height}"
+def _describe(t: Target, path: Optional[str] = None) -> str:
+    what = t.map
+    if t.is_set:                # which file of the set
+        what = next((f"{k} package" for k, p in t.packages if p == path), None) or \
+            next((f"{m} map of a set" for m, p in t.set_maps if p == path), f"set of {t.map}")
+    return f"{t.source}:{t.material or '*'} {what} {t.width}x{t.height}"
 
 
 def _static_prefix(pattern: str) -> str:
@@ -295,7 +339,7 @@ def _size(text: str) -> Optional[tuple[int, int]]:
 
 
 def _expand_one(spec: dict, i: int, root: str, default_out: Optional[str], out_span: Span, bad) -> list[Target]:
-    known = set(AXES) | set(OPTIONS) | {"out"}
+    known = set(AXES) | set(OPTIONS) | {"out", "set", *PACKAGES}
     for key in spec:
         if key not in known:
             bad(f"unknown key '{display(key)}' in target {i + 1} (known: {', '.join(sorted(known))})", key, i)
@@ -307,7 +351,13 @@ def _expand_one(spec: dict, i: int, root: str, default_out: Optional[str], out_s
             bad(f"'{display(pattern)}' matches no file", "sources", i)
         sources += [f for f in found if f not in sources]
     materials = _strings(spec, "materials", ["*"], bad, i)
-    maps = _strings(spec, "maps", ["color"], bad, i)
+    packages = _package_patterns(spec, bad, i)
+    as_set = spec.get("set", False)
+    if not isinstance(as_set, bool):
+        bad("'set' must be true or false", "set", i)
+    as_set = as_set is True or bool(packages)
+    # a package alone bakes the maps it is made of (as matc bake --gltf does without --map)
+    maps = _strings(spec, "maps", ["color"], bad, i) if "maps" in spec or not packages else []
     sizes = []
     for s in _strings(spec, "sizes", ["1024"], bad, i):
         wh = _size(s)
@@ -315,12 +365,14 @@ def _expand_one(spec: dict, i: int, root: str, default_out: Optional[str], out_s
             bad(f"size '{display(s)}' is not W or WxH (1 to 65536)", "sizes", i)
         else:
             sizes.append(wh)
-    formats = _strings(spec, "formats", ["exr"], bad, i)
+    formats = _strings(spec, "formats", ["png"] if "gltf" in packages else ["exr"], bad, i)
     from matc.runtime.image_files import KINDS
     known = [ext[1:] for ext in KINDS]
     for f in formats:
         if f not in known:
             bad(f"format '{display(f)}' is not {', '.join(known[:-1])} or {known[-1]}", "formats", i)
+        elif "gltf" in packages and f != "png":
+            bad(f"format '{display(f)}': a glTF package's images are PNG (formats = [\"png\"])", "formats", i)
     options = []
     for name, (kind, _default) in OPTIONS.items():
         if name not in spec:
@@ -350,46 +402,106 @@ def _expand_one(spec: dict, i: int, root: str, default_out: Optional[str], out_s
     if problem or out is None:      # (a bad [build] out is reported once, at its line)
         return []
     opts = tuple(sorted(options))
+    if as_set and dict(opts).get("shrink_constant"):
+        bad("'shrink_constant' writes a single map as 1x1; a texture set's maps keep their size", "shrink_constant",
+            i)
+        return []
     targets = []
-    for src, mat, mp, (w, h), fmt in itertools.product(sources, materials, maps, sizes, formats):
-        fields = {"stem": Path(src).stem, "material": mat if mat != "*" else "{material}", "map": mp,
+    for src, mat, (w, h), fmt in itertools.product(sources, materials, sizes, formats):
+        fields = {"stem": Path(src).stem, "material": mat if mat != "*" else "{material}", "map": "{map}",
                   "size": f"{w}x{h}", "ext": fmt, "samples": str(dict(opts).get("samples", "auto")),
                   "precision": dict(opts).get("precision", "float32"), "format": dict(opts).get("format", "half")}
-        path = out
-        for k, v in fields.items():
-            path = path.replace("{" + k + "}", v)
-        targets.append(Target(path, src, None if mat == "*" else mat, mp, w, h, opts, out_span))
+        material = None if mat == "*" else mat
+        if as_set:
+            pattern = _filled(out, fields)
+            targets.append(Target(pattern.replace("{map}", (maps or ["albedo"])[0]), src, material, ",".join(maps),
+                                  w, h, opts, out_span, wanted=tuple(dict.fromkeys(maps)), pattern=pattern,
+                                  packages=tuple((k, _filled(p, fields)) for k, p in packages.items())))
+            continue
+        for mp in maps:
+            path = _filled(out, {**fields, "map": mp})
+            if mp in SET_MAPS:      # a map only a set makes: a set of one
+                targets.append(Target(path, src, material, mp, w, h, opts, out_span, wanted=(mp,), pattern=path))
+            else:
+                targets.append(Target(path, src, material, mp, w, h, opts, out_span))
     return targets
 
 
-def material_names(source: str) -> Optional[list[str]]:
-    """The materials of ``source`` (for a target with materials = ["*"]); None
-    when it cannot be read or has errors (baking it then says what they are)."""
+def _filled(pattern: str, fields: dict) -> str:
+    for k, v in fields.items():
+        pattern = pattern.replace("{" + k + "}", v)
+    return pattern
+
+
+def _package_patterns(spec: dict, bad, i) -> dict:
+    """kind -> the package's file pattern, of a target's gltf and mtlx keys."""
+    got = {}
+    for kind, suffixes in PACKAGES.items():
+        if kind not in spec:
+            continue
+        v = spec[kind]
+        problem = _pattern_problem(v)
+        if problem:
+            bad(problem.replace("'out'", f"'{kind}'"), kind, i)
+        elif "{map}" in v:
+            bad(f"'{kind}': a package holds every map of its set; its name may not hold {{map}}", kind, i)
+        elif not v.lower().endswith(suffixes):
+            bad(f"'{kind}' must name a {' or '.join(suffixes)} file", kind, i)
+        else:
+            got[kind] = v
+    return got
+
+
+def source_materials(source: str) -> Optional[list]:
+    """The materials of ``source`` (for a target with materials = ["*"], and
+    what a package is made of); None when it cannot be read or has errors
+    (baking it then says what they are)."""
     from matc.diagnostics import has_errors
     from matc.system.inputs import read_input
     got = read_input(source)
-    names = [m.name for m in got.materials]
-    return None if has_errors(got.diagnostics) and not names else names
+    return None if has_errors(got.diagnostics) and not got.materials else list(got.materials)
 
 
-def resolve_materials(manifest: Manifest, names=material_names, allow: tuple = ()) -> tuple[list[Target], list]:
+def _named(t: Target, name: str, material: Optional[str]) -> Target:
+    """``t`` with {material} filled in, for one material of its source."""
+    return dataclasses.replace(t, out=t.out.replace("{material}", name), material=material,
+                               pattern=t.pattern.replace("{material}", name),
+                               packages=tuple((k, p.replace("{material}", name)) for k, p in t.packages))
+
+
+def _with_set_maps(t: Target, material, maps_of) -> Target:
+    """A set target with its map files: the maps asked for, then those its
+    packages are made of (``maps_of(wanted, kinds, material, side)``)."""
+    kinds = [k for k, _ in t.packages]
+    maps = list(maps_of(t.wanted, kinds, material, t.option("side"))) if kinds else list(t.wanted)
+    set_maps = tuple((m, t.pattern.replace("{map}", m)) for m in maps)
+    out = t.packages[0][1] if t.packages else set_maps[0][1]
+    return dataclasses.replace(t, out=out, map=",".join(maps), set_maps=set_maps)
+
+
+def resolve_materials(manifest: Manifest, materials=source_materials, allow: tuple = (),
+                      maps_of=None) -> tuple[list[Target], list]:
     """Targets with "*" turned into one target per material of the source (a
     file of functions only has none); a source that cannot be read or has
-    errors stays one target, which fails with its diagnostics.  The problems:
-    outputs outside the project or that clash (check_outputs)."""
+    errors stays one target, which fails with its diagnostics.  A set's
+    targets get their map files (``maps_of``: matc.build.run.set_maps).  The
+    problems: outputs outside the project or that clash (check_outputs)."""
+    if maps_of is None:
+        from matc.build.run import set_maps as maps_of
     out, problems = [], []
-    cache: dict[str, list[str]] = {}
+    cache: dict[str, Optional[list]] = {}
     for t in manifest.targets:
-        if t.material is not None:
-            out.append(t)
-            continue
         src = in_root(manifest.root, t.source)
-        if src not in cache:
-            cache[src] = names(src)
-        if cache[src] is None:      # baking it reports why, under the source's name
-            out.append(dataclasses.replace(t, out=t.out.replace("{material}", Path(t.source).stem)))
-            continue
-        for name in cache[src]:
-            out.append(dataclasses.replace(t, out=t.out.replace("{material}", name), material=name))
+        if t.material is None or t.packages:
+            if src not in cache:
+                cache[src] = materials(src)
+        mats = cache.get(src)
+        if t.material is not None:
+            named = [(t, next((m for m in mats or () if m.name == t.material), None))]
+        elif mats is None:          # baking it reports why, under the source's name
+            named = [(_named(t, Path(t.source).stem, None), None)]
+        else:
+            named = [(_named(t, m.name, m.name), m) for m in mats]
+        out += [_with_set_maps(n, m, maps_of) if n.is_set else n for n, m in named]
     problems = check_outputs(out, manifest.root, manifest.record, manifest.record_span, allow, manifest.path)
     return out, problems

@@ -58,6 +58,7 @@ def build(manifest_path: str, *, force: bool = False, dry_run: bool = False, job
         targets, problems = resolve_materials(manifest, allow=tuple(allow_output_dirs))
         if problems:
             raise MatcError(problems)
+        guard_run(targets, manifest.root)
         record = Record.load(in_root(manifest.root, manifest.record))
         got.record = record.path
         hashes: dict = {}
@@ -73,6 +74,15 @@ def build(manifest_path: str, *, force: bool = False, dry_run: bool = False, job
     except MatcError as e:
         got.diagnostics.extend(e.diagnostics)
     return got
+
+
+def guard_run(targets: list[Target], root: str) -> None:
+    """Every file the build may write, checked together against each other and
+    every input named in the manifest (matc.system.atomic.guard_outputs: links
+    followed, hard links found), before anything is written: E900 otherwise."""
+    from matc.system.atomic import guard_outputs
+    guard_outputs([in_root(root, p) for t in targets for p in t.paths],
+                  dict.fromkeys(in_root(root, f) for t in targets for f in t.files()))
 
 
 def _runner(jobs, scheduler, on_note, worker_wait) -> Callable:

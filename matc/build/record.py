@@ -1,5 +1,6 @@
 """The build record: one JSON file beside the outputs that says, for every
-output, what made it (the settings, matc's version, the equivalent
+target (keyed by its output; a texture set's by its first file, its entry
+listing them all), what made it (the settings, matc's version, the equivalent
 ``matc bake`` command) and the content hash of every file it read (its
 source, every file that imports, bitmaps, the scene, environment images).
 
@@ -53,21 +54,33 @@ def bake_command(target: Target) -> str:
     """The ``matc bake`` command that writes the same file (for people)."""
     from matc.runtime.image_files import pixel_type_for
     o = dict(target.options)
-    parts = ["matc", "bake", target.source, "-o", target.out, "--label", target.map,
-             "--size", f"{target.width}x{target.height}"]
+    if target.is_set:           # -o the maps' pattern, as matc.build.run passes it
+        pattern = target.pattern.replace("{", "{{").replace("}", "}}").replace("{{map}}", "{map}")
+        parts = ["matc", "bake", target.source, "-o", pattern]
+        for m, _ in target.set_maps:
+            parts += ["--map", m]
+        for kind, path in target.packages:
+            parts += [f"--{kind}", path.replace("{", "{{").replace("}", "}}")]
+        parts += ["--size", f"{target.width}x{target.height}"]
+        first = target.set_maps[0][1] if target.set_maps else target.out
+    else:
+        parts = ["matc", "bake", target.source, "-o", target.out, "--label", target.map,
+                 "--size", f"{target.width}x{target.height}"]
+        first = target.out
     if target.material:
         parts += ["--material", target.material]
     flags = {"format": "--pixel-type"}      # the manifest's key -> matc bake's option
-    o["format"] = pixel_type_for(target.out, o.get("format"))     # only where the file has one
+    o["format"] = pixel_type_for(first, o.get("format"))     # only where the file has one
     for name in ("samples", "precision", "format", "engine", "side", "scene", "environment", "time",
-                 "alternative"):
+                 "alternative", "normal_strength", "normal_convention", "height_range"):
         if o.get(name) is not None:
-            parts += [flags.get(name, f"--{name}"), str(o[name])]
+            parts += [flags.get(name, "--" + name.replace("_", "-")), str(o[name])]
     for name, flag in (("layers", "--layer"), ("bitmaps", "--bitmap"), ("lights", "--light")):
         for v in o.get(name, ()):
             parts += [flag, v]
-    if o.get("shrink_constant"):
-        parts.append("--shrink-constant")
+    for name in ("shrink_constant", "tileable"):
+        if o.get(name):
+            parts.append("--" + name.replace("_", "-"))
     return " ".join(_quote(p) for p in parts)
 
 
@@ -139,8 +152,9 @@ class Record:
         entry = self.entries.get(target.out)
         if entry is None:
             return "never built"
-        if not os.path.isfile(in_root(root, target.out)):
-            return "its output is missing"
+        for path in target.paths:
+            if not os.path.isfile(in_root(root, path)):
+                return "its output is missing" if path == target.out else f"its output {path} is missing"
         if entry.get("key") != settings_key(target):
             return "its settings or matc's version changed"
         if entry.get("resolution") != self.resolution(target, root):
@@ -156,6 +170,8 @@ class Record:
                                     "command": bake_command(target), "settings": target.settings,
                                     "resolution": self.resolution(target, root),
                                     "inputs": dict(sorted(inputs.items()))}
+        if target.is_set:           # every file of the set, its key first
+            self.entries[target.out]["outputs"] = list(target.paths)
 
     def forget(self, target: Target) -> None:
         self.entries.pop(target.out, None)

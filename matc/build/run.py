@@ -1,0 +1,132 @@
+"""The one place ``matc build`` calls the run layer: :func:`run_bake` turns a
+target into the run layer's request (the settings, the context, the map
+options, the packages, as ``matc bake`` would pass them) and returns what the
+build keeps of the result.  Every other module of matc.build speaks only of
+targets, so the run layer can move and change its signatures behind this
+module alone.  (The distributed build's band evaluation, matc.runtime.bake's
+engines, is below the run layer and is called from matc.build.distributed.)
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+from matc.build.manifest import Target, in_root
+
+
+@dataclass
+class Ran:
+    """What a bake of a target gave: its status, diagnostics and what it read."""
+    status: int                         # matc bake's exit status; 0 made
+    diagnostics: list = field(default_factory=list)
+    imports: tuple = ()                 # real paths of the files its imports read
+    bitmaps: tuple = ()                 # the bitmaps/ files beside the source that it read
+    job: object = None                  # prepare=True: the single map's bake job, for a cluster's bands
+
+
+def bake_request(target: Target, root: str):
+    """(BakeSettings, ContextOptions) of ``target``, paths made absolute."""
+    from matc.runtime.bake import BakeSettings
+    from matc.runtime.image_files import pixel_type_for
+    from matc.runtime.render import ContextOptions
+    o = dict(target.options)
+    first_map = target.set_maps[0][1] if target.set_maps else target.out
+    settings = BakeSettings(output=target.map if not target.is_set else "color", side=o.get("side", "front"),
+                            width=target.width, height=target.height, samples=o.get("samples", "auto"),
+                            precision=o.get("precision", "float32"),
+                            format=pixel_type_for(first_map, o.get("format")),     # EXR's, not PNG's
+                            engine=o.get("engine", "auto"), shrink_constant=o.get("shrink_constant", False),
+                            tileable=o.get("tileable", False))
+    env = o.get("environment")
+    if env and env.startswith("image:"):
+        env = "image:" + in_root(root, env[len("image:"):])
+    context = ContextOptions(scene=in_root(root, o["scene"]) if o.get("scene") else None,
+                             layers=tuple(o.get("layers", ())),
+                             bitmaps=tuple(f"{k}={in_root(root, v)}" for k, _, v in
+                                           (b.partition("=") for b in o.get("bitmaps", ()))),
+                             lights=tuple(o.get("lights", ())), environment=env, time=o.get("time"),
+                             alternative=o.get("alternative"))
+    return settings, context
+
+
+def _escaped(path: str) -> str:
+    """``path`` as a pattern of matc bake --map that names just it."""
+    return path.replace("{", "{{").replace("}", "}}")
+
+
+def run_bake(target: Target, root: str, *, place: Optional[Callable[[str], str]] = None,
+             prepare: bool = False) -> Ran:
+    """Bake ``target`` (paths relative to the manifest's folder ``root``) as
+    ``matc bake`` would: a single label through bake_texture, a texture set
+    and its packages through bake_set.  ``place(path)``: where to write the
+    file the target names ``path`` (a cluster worker's scratch copy; by
+    default the path itself).  ``prepare``: a single label only, stop before
+    the pixels and return its job (matc.build.distributed bakes its bands).
+    A name made of the manifest's patterns is matc's: a link at it is
+    replaced, never written through (follow_links False)."""
+    from matc import api
+    place = place or (lambda p: p)
+    settings, context = bake_request(target, root)
+    source = in_root(root, target.source)
+    if not target.is_set:
+        out = place(in_root(root, target.out))
+        if prepare:
+            from matc.runtime.render import prepare_bake
+            got, job = prepare_bake(source, out, settings=settings, material=target.material, context=context)
+            return Ran(got.exit_status() or 1 if job is None else 0, got.diagnostics, got.imports,
+                       got.shipped_bitmaps, job)
+        res = api.bake_texture(source, out, settings=settings, material=target.material, context=context,
+                               follow_links=False)
+        return Ran(res.exit_status(), res.diagnostics, res.imports, res.shipped_bitmaps)
+    from matc.runtime.maps import MapOptions
+    o = dict(target.options)
+    map_options = MapOptions(normal_strength=o.get("normal_strength", 1.0),
+                             normal_convention=o.get("normal_convention", "opengl"),
+                             height_range=o.get("height_range", "normalized"))
+    # the maps' pattern: the target's own {map}, everything else as it is
+    pattern = _escaped(place(in_root(root, target.pattern))).replace("{{map}}", "{map}")
+    packages = [(f"--{kind}", _escaped(place(in_root(root, path)))) for kind, path in target.packages]
+    res = api.bake_set(source, pattern, maps=[m for m, _ in target.set_maps],
+                       materials=[target.material] if target.material else None, settings=settings,
+                       map_options=map_options, context=context, packages=packages)
+    status = res.exit_status()
+    return Ran(status, res.diagnostics, res.imports, _set_bitmaps(res, source, target) if status == 0 else ())
+
+
+def _set_bitmaps(res, source: str, target: Target) -> tuple:
+    """The bitmaps/ files beside ``source`` that a set's bake read (the run
+    layer's BakedSet does not say, as its Baked does)."""
+    shipped = getattr(res, "shipped_bitmaps", None)
+    if shipped is not None:
+        return tuple(shipped)
+    from matc.runtime.render import source_bitmaps
+    from matc.system.inputs import read_input
+    mats = [m for m in read_input(source).materials if target.material in (None, m.name)]
+    return tuple(sorted(p for p in source_bitmaps(source, None, mats).values() if isinstance(p, str)))
+
+
+def set_maps(wanted, kinds, material, side: str) -> tuple:
+    """The maps a set of ``wanted`` maps writes with packages of ``kinds``
+    ("gltf", "mtlx") for ``material`` (None: not known; it is then taken
+    not to displace): matc bake's own choice (matc.backends.packages)."""
+    from matc.backends.packages import with_package_maps
+    displaced = False
+    if material is not None:
+        from matc.diagnostics import MatcError
+        from matc.runtime.evaluate import output_root
+        try:
+            output_root(material, "displacement", side)
+            displaced = True
+        except MatcError:
+            pass
+    return with_package_maps(tuple(wanted), [f"--{k}" for k in kinds], displaced)
+
+
+def scratch_place(scratch: str) -> Callable[[str], str]:
+    """place() for run_bake that writes every file under ``scratch`` at its
+    absolute path (so a package's references to its maps are what they
+    would be in place)."""
+    def place(path: str) -> str:
+        return os.path.join(scratch, os.path.splitdrive(os.path.abspath(path))[1].lstrip("\\/"))
+    return place
