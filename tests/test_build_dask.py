@@ -205,3 +205,26 @@ def test_every_worker_killed_mid_build_gives_up_with_the_record_saved(tmp_path, 
     assert done and set(rec["outputs"]) == done
     # Dask's own log lines come through on_note, never raw on standard error
     assert " - distributed." not in capfd.readouterr().err
+
+
+@pytest.mark.slow
+def test_maps_sets_and_packages_build_on_the_cluster_as_locally(tmp_path, cluster):
+    """Single set maps, a texture set, glTF and MaterialX packages: a worker
+    bakes each whole and the client writes its files, byte for byte a local
+    build (the record too); a second build makes nothing."""
+    from test_build import SETS, _set_library
+    local = _set_library(tmp_path / "local", SETS)
+    remote = _set_library(tmp_path / "remote", SETS)
+    assert build(str(local / "matc.toml"), jobs=1).exit_status() == 0
+    res = build(str(remote / "matc.toml"), scheduler=cluster.address)
+    assert res.exit_status() == 0, [m.report for m in res.made]
+    assert len(res.made) == 14
+
+    def files(lib):
+        return {str(p.relative_to(lib)): p.read_bytes() for p in sorted(lib.rglob("*"))
+                if p.is_file() and "materials" not in p.parts}
+    assert files(remote) == files(local) and "pkg/bumpy.gltf" in files(remote)
+    again = build(str(remote / "matc.toml"), scheduler=cluster.address)
+    assert again.made == [] and len(again.fresh) == 14
+    # nothing of the workers' scratch folders is left beside the outputs
+    assert not [p for p in remote.rglob("*") if "matc-tmp" in p.name or "matc-build-" in p.name]

@@ -2,15 +2,18 @@
 
 The stages, each a module:
 
-- ``manifest``: the ``[build]`` table of ``matc.toml`` -> targets (one output
-  file each: a source, a material, a map, a size, a format, bake options);
-- ``record``: the build record beside the outputs (what made each output, the
+- ``manifest``: the ``[build]`` table of ``matc.toml`` -> targets (a source,
+  a material, a size, bake options, and what ``matc bake`` makes of them: a
+  single label to one file, or a texture set, a file per map, and its glTF
+  and MaterialX packages);
+- ``record``: the build record beside the outputs (what made each target, the
   content hashes of everything it read) and the staleness test;
+- ``run``: the one place a target becomes a call of the run layer
+  (``run_bake``), the same call as ``matc bake``'s, so a built file is byte
+  for byte what ``matc bake`` writes;
 - ``local``: remake stale targets on this machine's cores;
-- ``distributed``: the same on a Dask cluster, large bakes split into row bands.
-
-A target runs through matc.runtime.render.bake_texture, the same code path as
-``matc bake``, so a built file is byte for byte what ``matc bake`` writes.
+- ``distributed``: the same on a Dask cluster, large single bakes split into
+  row bands, texture sets baked whole by a worker.
 """
 
 #: How long a distributed build waits while the cluster has no worker before
