@@ -478,6 +478,14 @@ def test_maps_sets_and_packages_are_targets_made_incrementally(tmp_path):
     changed = {k for k, v in _files(lib, "out", "sets", "pkg", "mtlx").items() if before[k] != v} - {
         "out/.matc-build.json"}
     assert changed and all("ridged" in k for k in changed)
+    # the material itself changed: exactly its 6 targets
+    (lib / "materials" / "bumpy.mat").write_text((lib / "materials" / "bumpy.mat").read_text().replace("0.02", "0.03"))
+    plan = build(str(lib / "matc.toml"), dry_run=True)
+    assert sorted(t.out for t, _ in plan.planned) == sorted(
+        [*(f"out/bumpy/bumpy_{k}_8x8.png" for k in ("albedo", "normal", "height")), "sets/bumpy/albedo.exr",
+         "pkg/bumpy.gltf", "mtlx/bumpy.mtlx"])
+    assert {why for _, why in plan.planned} == {"materials/bumpy.mat changed"}
+    assert build(str(lib / "matc.toml"), jobs=1).exit_status() == 0
     # a file of a set that went missing remakes the set
     (lib / "mtlx" / "flat_albedo.exr").unlink()
     plan = build(str(lib / "matc.toml"), dry_run=True)

@@ -64,8 +64,6 @@ CHOICES = {"precision": ("float32", "float64"), "format": ("half", "float"), "si
 SET_MAPS = ("albedo", "normal", "height", "reflection")
 #: A target's package keys -> the file names each may have (matc bake --gltf, --mtlx).
 PACKAGES = {"gltf": (".gltf", ".glb"), "mtlx": (".mtlx",)}
-#: What a set target's options mean only for sets; shrink_constant only for a single map.
-SET_ONLY = ("normal_strength", "normal_convention", "height_range")
 FIELDS = {"{stem}", "{material}", "{map}", "{size}", "{ext}", "{samples}", "{precision}", "{format}"}
 DEFAULT_OUT = "build/{stem}/{material}_{map}_{size}.{ext}"
 MAX_TARGETS = 100_000
