@@ -213,18 +213,21 @@ def test_maps_sets_and_packages_build_on_the_cluster_as_locally(tmp_path, cluste
     bakes each whole and the client writes its files, byte for byte a local
     build (the record too); a second build makes nothing."""
     from test_build import SETS, _set_library
-    local = _set_library(tmp_path / "local", SETS)
-    remote = _set_library(tmp_path / "remote", SETS)
-    assert build(str(local / "matc.toml"), jobs=1).exit_status() == 0
+    # and one that fails (flat has no displacement to make a normal map of): alone, as locally
+    manifest = SETS + '[[build.target]]\nsources = ["materials/flat.mat"]\nmaps = ["normal"]\nsizes = ["8"]\n'
+    local = _set_library(tmp_path / "local", manifest)
+    remote = _set_library(tmp_path / "remote", manifest)
+    assert build(str(local / "matc.toml"), jobs=1).exit_status() == 1
     res = build(str(remote / "matc.toml"), scheduler=cluster.address)
-    assert res.exit_status() == 0, [m.report for m in res.made]
-    assert len(res.made) == 14
+    assert res.exit_status() == 1 and len(res.made) == 15
+    assert [m.out for m in res.failed] == ["out/flat/flat_normal_8x8.exr"]
+    assert "displacement" in res.failed[0].report, res.failed[0].report
 
     def files(lib):
         return {str(p.relative_to(lib)): p.read_bytes() for p in sorted(lib.rglob("*"))
                 if p.is_file() and "materials" not in p.parts}
     assert files(remote) == files(local) and "pkg/bumpy.gltf" in files(remote)
     again = build(str(remote / "matc.toml"), scheduler=cluster.address)
-    assert again.made == [] and len(again.fresh) == 14
+    assert [m.out for m in again.made] == ["out/flat/flat_normal_8x8.exr"] and len(again.fresh) == 14
     # nothing of the workers' scratch folders is left beside the outputs
     assert not [p for p in remote.rglob("*") if "matc-tmp" in p.name or "matc-build-" in p.name]

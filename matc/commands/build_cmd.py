@@ -31,7 +31,10 @@ def command(manifest, dry_run, force, jobs, scheduler, worker_wait, allow_output
     """Bake every target of MANIFEST (default matc.toml: its [build] table;
     or a pyproject.toml's [tool.matc.build]) whose output is missing or whose
     inputs, settings or matc version changed since it was made, as recorded
-    in the build record.  Failing targets do not stop the others.
+    in the build record.  A target is anything matc bake makes: a map (an
+    output label, albedo, normal, height, reflection), a texture set
+    (set = true), a glTF or MaterialX package (gltf, mtlx).  Failing targets
+    do not stop the others.
 
     Exit status: 0 everything is up to date, 1 a target failed, 2 a bad
     manifest, usage or I/O trouble.
