@@ -6,7 +6,7 @@ that ``import matc`` stays cheap: ``matc.compile``, ``matc.lint``,
 ``matc.render_sheet``, ``matc.bench``, ``matc.Source``, ``matc.ContextOptions``, ``matc.BakeSettings``,
 ``matc.MapOptions``, ``matc.exit_status``.
 (fmt, bake_texture and render_preview are verbs, as the commands are.)"""
-__version__ = "0.1.0"
+from matc.version import __version__  # noqa: F401  (re-exported: matc.__version__)
 
 _API = ("compile", "lint", "fmt", "import_", "bake_texture", "bake_set", "render_preview", "render_sheet", "bench",
         "Source",

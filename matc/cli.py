@@ -18,7 +18,7 @@ import sys
 
 import click
 
-from matc import __version__
+from matc.version import __version__
 
 EXIT_OK, EXIT_FINDINGS, EXIT_TROUBLE = 0, 1, 2
 

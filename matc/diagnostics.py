@@ -11,7 +11,22 @@ from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import Optional
 
-from matc.ir.fragments import Span
+
+
+@dataclass(frozen=True, order=True)
+class Span:
+    """A source range. Lines and columns are 1-based; ``end_col`` is exclusive.
+    Here, not in the IR, because everything that reports a place (the input
+    reader, configurations, the report) sits below the IR; matc.ir.fragments
+    re-exports it for the graph's own spans."""
+    file: str
+    line: int
+    col: int
+    end_line: int
+    end_col: int
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}:{self.col}"
 
 
 class Severity(IntEnum):

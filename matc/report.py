@@ -17,10 +17,9 @@ from pathlib import Path
 from typing import Iterable, Optional
 from urllib.parse import quote
 
-from matc import __version__
-from matc.diagnostics import CODES, INPUT, READ, TROUBLE, Diagnostic, Note, Severity
+from matc.version import __version__
+from matc.diagnostics import CODES, INPUT, READ, TROUBLE, Diagnostic, Note, Severity, Span
 from matc.display import display, json_safe
-from matc.ir.fragments import Span
 from matc.limits import MAX_DIAGNOSTICS_PER_CODE, MAX_EXCERPT_CHARS, MAX_MESSAGE_CHARS, MAX_NOTES_SHOWN
 
 _SOURCES: dict[str, str] = {}

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
-from matc import __version__
+from matc.version import __version__
 from matc.build.manifest import Target, in_root
 
 FORMAT = 1

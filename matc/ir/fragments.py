@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import Mapping, Optional
 
+from matc.diagnostics import Span  # noqa: F401  (the graph's spans; importers read it here too)
+
 # --------------------------------------------------------------------------- enums
 
 
@@ -99,19 +101,6 @@ RAMP_PROTOCOL_MAX = 48    # what the reference receiver will read at most
 MAX_FRAGMENTS = 0xFFFE    # wire ids 1..0xFFFE; 0xFFFF is "none"
 
 # --------------------------------------------------------------------------- spans
-
-
-@dataclass(frozen=True, order=True)
-class Span:
-    """A source range. Lines and columns are 1-based; ``end_col`` is exclusive."""
-    file: str
-    line: int
-    col: int
-    end_line: int
-    end_col: int
-
-    def __str__(self) -> str:
-        return f"{self.file}:{self.line}:{self.col}"
 
 
 # --------------------------------------------------------------------------- field kinds

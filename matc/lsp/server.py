@@ -28,7 +28,7 @@ from lsprotocol import types as T
 from pygls.lsp.server import LanguageServer
 from pygls.uris import to_fs_path
 
-from matc import __version__
+from matc.version import __version__
 from matc.diagnostics import MatcError, Severity
 from matc.project.fixes import fixes_for, line_starts
 from matc.lsp import features as F

@@ -34,7 +34,7 @@ import stat
 from pathlib import Path
 from typing import Optional
 
-from matc import __version__
+from matc.version import __version__
 from matc.diagnostics import CODES, INPUT, READ, TROUBLE, Diagnostic, Note, Severity
 from matc.ir.fragments import Span
 from matc.limits import MAX_TEXT_BYTES

@@ -272,7 +272,7 @@ void main()
 
 
 def _assemble(version, form, functions, needs, output, side, source_name, context) -> GlslResult:
-    from matc import __version__
+    from matc.version import __version__
     members = _surface_members(needs)
     parts = []
     complete = form != "functions"

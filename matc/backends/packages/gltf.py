@@ -35,10 +35,10 @@ from pathlib import Path
 
 import numpy as np
 
-from matc import __version__
+from matc.version import __version__
 from matc.diagnostics import MatcError, diag
 from matc.display import display_path
-from matc.backends.packages import set_problems, tileable, uri_reference
+from matc.backends.packages.needs import set_problems, tileable, uri_reference
 
 # glTF's enumerations (the specification's values).
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963

@@ -24,8 +24,8 @@ import re
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-from matc import __version__
-from matc.backends.packages import height_span, relative_reference, set_problems, tileable
+from matc.version import __version__
+from matc.backends.packages.needs import height_span, relative_reference, set_problems, tileable
 
 MATERIALX_VERSION = "1.39"
 LINEAR_SUFFIXES = (".exr",)

@@ -1,0 +1,175 @@
+"""What a package needs of a texture set, and what it cannot take: the maps
+it is made of, the file names and images it accepts, the metadata it reads
+(matc.backends.packages makes and writes the packages; the writers, :mod:`.gltf`
+and :mod:`.mtlx`, read this module, not the package, which imports them)."""
+from __future__ import annotations
+
+import os
+import urllib.parse
+from pathlib import Path
+from typing import Mapping, Optional
+
+from matc.diagnostics import MatcError, diag
+from matc.display import display_path, unsafe
+
+#: Which file names make which package.
+SUFFIXES = {"gltf": (".gltf", ".glb"), "mtlx": (".mtlx",)}
+#: The maps each package is made of: base colour always; the normal (and, for
+#: MaterialX's displacement shader, the height) where the material displaces.
+#: glTF has no displacement.
+ALWAYS = ("albedo",)
+WHERE_DISPLACED = {"gltf": ("normal",), "mtlx": ("normal", "height")}
+#: glTF 2.0's core image formats (KTX2 needs an extension).
+GLTF_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+
+#: What a written map's metadata says about it (matc.runtime.texture_set.WrittenMap.metadata).
+NORMAL_CONVENTION = "matc:normal_convention"      # "opengl" (+Y) or "directx" (-Y)
+TILEABLE = "matc:tileable"                        # true when opposite edges meet
+HEIGHT_RANGE = "matc:height_range"                # "normalized" (from [min, max] to [0, 1]) or "absolute"
+HEIGHT_MIN, HEIGHT_MAX = "matc:height_min", "matc:height_max"
+
+
+def _said_tileable(m) -> bool:
+    """A map's metadata says it tiles (a file's attribute reads back as text,
+    so "1" and "true" count, "0" does not)."""
+    return str(m.metadata.get(TILEABLE, "")).lower() in ("1", "true")
+
+
+def tileable(texture_set) -> bool:
+    """Whether every map of the set tiles: its metadata says so (the tiling
+    analysis showed it), or, where the analysis could not, the seam the bake
+    measured meets (matc.runtime.seam: no pixel and no line across the wraps
+    steps more than inside).  The one place both packages' samplers come from."""
+    return bool(texture_set.maps) and all(_said_tileable(m) or (m.seam is not None and m.seam.meets)
+                                          for m in texture_set.maps)
+
+
+def seam_note(texture_set) -> Optional[str]:
+    """What the measured seams decided for the set's packages (None where
+    nothing was measured): the note that --tileable's bake prints (N722)."""
+    measured = [m for m in texture_set.maps if not _said_tileable(m) and m.seam is not None]
+    if not measured:
+        return None
+    seams = "; ".join(f"{m.map}: {m.seam.text()}" for m in measured)
+    if tileable(texture_set):
+        return (f"the tiling analysis could not show that {texture_set.material}'s maps tile (W720), but their "
+                f"seams measure no larger than the steps inside them ({seams}): the packages repeat them")
+    return (f"{texture_set.material}'s maps do not tile: their seams measure larger than the steps inside them "
+            f"({seams}): the packages clamp them to the edge")
+
+
+def height_span(metadata: Mapping):
+    """(low, high) that a normalised height map's [0, 1] stands for; None for absolute heights."""
+    if metadata.get(HEIGHT_RANGE) != "normalized":
+        return None
+    return float(metadata[HEIGHT_MIN]), float(metadata[HEIGHT_MAX])
+
+
+def needed_maps(kind: str, displaced: bool) -> tuple:
+    """The maps a ``kind`` package of a material is made of (``displaced``:
+    the material has a displacement output)."""
+    return ALWAYS + (WHERE_DISPLACED[kind] if displaced else ())
+
+
+def with_package_maps(maps, options, displaced: bool) -> tuple:
+    """``maps`` (asked for) and, after them, those the packages of ``options``
+    ("--gltf", "--mtlx") are made of that were not asked for."""
+    wanted = list(maps)
+    for option in options:
+        wanted += [m for m in needed_maps(package_kind_of(option), displaced) if m not in wanted]
+    return tuple(wanted)
+
+
+def usage(message: str) -> MatcError:
+    return MatcError([diag("E901", message)])
+
+
+def package_kind_of(option: str) -> str:
+    return "gltf" if option == "--gltf" else "mtlx"
+
+
+def package_kind(option: str, path: str) -> str:
+    """"gltf", "glb" or "mtlx" for ``path`` given to ``option``; E901 for another suffix."""
+    kind = package_kind_of(option)
+    suffix = Path(path).suffix.lower()
+    if suffix not in SUFFIXES[kind]:
+        raise usage(f"{option} {display_path(path)}: the package must end in {' or '.join(SUFFIXES[kind])}")
+    return "glb" if suffix == ".glb" else kind
+
+
+def map_problems(option: str, maps: Mapping[str, str], metadata: Mapping[str, Mapping] = {}) -> None:
+    """Refuse (E901) a set of ``maps`` (map name -> its file; ``metadata``: map
+    name -> what its file records) that the package ``option`` names cannot
+    be made of: no base colour, an image glTF cannot hold, a DirectX normal
+    map (glTF and MaterialX's normalmap both read +Y)."""
+    kind = package_kind_of(option)
+    if "albedo" not in maps:
+        raise usage(f"{option}: the package's base colour is the albedo map, and the bake writes none")
+    if kind == "gltf":
+        for name, written in maps.items():
+            if Path(written).suffix.lower() not in GLTF_IMAGE_SUFFIXES:
+                raise usage(f"--gltf: glTF 2.0 images are PNG or JPEG; the {name} map is "
+                            f"{display_path(written)} (bake it to .png)")
+    convention = str(metadata.get("normal", {}).get(NORMAL_CONVENTION, "opengl"))
+    if convention.lower() != "opengl":
+        raise usage(f"{option}: the package reads OpenGL (+Y) normal maps, and the normal map is {convention} "
+                    "(bake it with the opengl convention)")
+
+
+def package_problems(option: str, path: str, maps: Mapping[str, str], metadata: Mapping[str, Mapping] = {},
+                     inputs=()) -> None:
+    """Refuse (MatcError) a package at ``path`` made of ``maps`` before anything
+    is written: a wrong suffix (E901), a path that is an input or one of the
+    maps (E900, atomic.guard_outputs: links followed, so before any of them
+    exists), a directory that is missing or not writable (E900), then what
+    :func:`map_problems` refuses."""
+    from matc.system.atomic import guard_outputs, write_error
+    kind = package_kind(option, path)
+    guard_outputs([*maps.values(), path], inputs)
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(directory):
+        raise write_error(path, "its directory does not exist")
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise write_error(path, "its directory is not writable")
+    if kind != "glb":
+        for written in maps.values():
+            relative_reference(written, path)
+    map_problems(option, maps, metadata)
+
+
+def relative_reference(target: str, package: str) -> str:
+    """``target``'s path relative to the directory of ``package``, with forward
+    slashes (what glTF URIs and MaterialX file names hold); E901 where there
+    is none (another drive)."""
+    try:
+        rel = os.path.relpath(os.path.abspath(target), os.path.dirname(os.path.abspath(package)))
+    except ValueError:
+        raise usage(f"{display_path(target)} has no path relative to {display_path(package)} "
+                    "(another drive); put the package beside its maps") from None
+    if any(unsafe(c) for c in rel):
+        raise usage(f"{display_path(target)}: a package cannot refer to a file name with control characters "
+                    "or bytes that are not UTF-8; rename the map")
+    return Path(rel).as_posix()
+
+
+def uri_reference(target: str, package: str) -> str:
+    """A relative URI reference (RFC 3986) to ``target`` from ``package``."""
+    return urllib.parse.quote(relative_reference(target, package), safe="/")
+
+
+def set_problems(option: str, texture_set) -> None:
+    """map_problems of the maps that were written."""
+    map_problems(option, {m.map: m.path for m in texture_set.maps}, {m.map: m.metadata for m in texture_set.maps})
+
+
+def check_packages(packages, maps: Mapping[str, str], metadata: Mapping[str, Mapping] = {}, inputs=()) -> None:
+    """package_problems for each (option, path) of ``packages``, after
+    atomic.guard_outputs of them all with the maps (two packages that are
+    one file, a package over a map or an input).  A caller with several
+    sets guards every set's outputs at once first (matc.runtime.render_set)."""
+    from matc.system.atomic import guard_outputs
+    for option, path in packages:
+        package_kind(option, path)
+    guard_outputs([*maps.values(), *(path for _, path in packages)], inputs)
+    for option, path in packages:
+        package_problems(option, path, maps, metadata, inputs)
