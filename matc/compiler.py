@@ -10,7 +10,8 @@ from typing import Optional, Sequence
 
 from matc.system.deep import run_deep
 from matc.diagnostics import Diagnostic, Severity, dedupe, diag, has_errors
-from matc.system.inputs import Source, read_input
+from matc.readers.dispatch import read_input
+from matc.system.inputs import Source
 from matc.ir.fragments import Material, Program
 
 TARGETS = ("bytes", "json")

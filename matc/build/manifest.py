@@ -366,7 +366,7 @@ def material_names(source: str) -> Optional[list[str]]:
     """The materials of ``source`` (for a target with materials = ["*"]); None
     when it cannot be read or has errors (baking it then says what they are)."""
     from matc.diagnostics import has_errors
-    from matc.system.inputs import read_input
+    from matc.readers.dispatch import read_input
     got = read_input(source)
     names = [m.name for m in got.materials]
     return None if has_errors(got.diagnostics) and not names else names

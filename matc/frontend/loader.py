@@ -219,18 +219,12 @@ def _bad_name(name: str) -> Optional[str]:
     return None
 
 
-def resolve_import(name: str, importer: str, import_path: Optional[Sequence[str]] = None) -> tuple[Optional[Path], str]:
+def resolve_import(name: str, importer: str, import_path: Sequence[str] = ()) -> tuple[Optional[Path], str]:
     """The file ``import "name"`` in the file ``importer`` reads, or None and
     why not (the rules of load_source, for editors that follow an import).
-    ``import_path``: the configuration's; None: that of the configuration
-    closest to ``importer`` (matc.project.config), as lint and compile take it."""
-    if import_path is None:
-        from matc.diagnostics import MatcError
-        from matc.project.config import settings_for
-        try:
-            import_path = settings_for(importer).import_path
-        except MatcError:           # a broken configuration: lint reports it (E902)
-            import_path = ()
+    ``import_path``: the configuration's (matc.project.config.import_path_for
+    gives that of the configuration closest to ``importer``, as lint and
+    compile take it: the front end reads no configuration itself)."""
     return _resolve_import(name, importer, _Imports(importer, import_path))
 
 

@@ -18,6 +18,7 @@ from typing import Optional
 from matc.frontend import ast as A
 from matc.frontend.loader import resolve_import
 from matc.frontend.parser import parse
+from matc.project.config import import_path_for
 from matc.ir.fragments import Span
 
 BINDING, FUNCTION, PARAMETER, MATERIAL, IMPORT = "binding", "function", "parameter", "material", "import"
@@ -134,7 +135,7 @@ def _imported_functions(module: A.Module, path: str, out: dict, seen: set):
     for item in module.items:
         if not isinstance(item, A.ImportDecl):
             continue
-        target, _ = resolve_import(item.path, path)
+        target, _ = resolve_import(item.path, path, import_path_for(path))
         if target is None or os.path.realpath(target) in seen:
             continue
         seen.add(os.path.realpath(target))
@@ -157,7 +158,7 @@ def build_index(text: str, path: str) -> Index:
     materials: dict[int, Symbol] = {}
     for item in module.items:
         if isinstance(item, A.ImportDecl):
-            target, _ = resolve_import(item.path, path)
+            target, _ = resolve_import(item.path, path, import_path_for(path))
             index.imports.append((item, target))
         elif isinstance(item, A.FnDecl):
             sym = Symbol(FUNCTION, item.name, item.name_span, item)

@@ -54,6 +54,7 @@ def _on_imports(diags, text: str, path: str) -> list:
     from matc.diagnostics import Note
     from matc.project.fixes import line_starts
     from matc.frontend.loader import resolve_import
+    from matc.project.config import import_path_for
     from matc.ir.fragments import Span
     starts = line_starts(text)
     imports = {}
@@ -61,7 +62,7 @@ def _on_imports(diags, text: str, path: str) -> list:
     for m in _IMPORT.finditer(text):
         line = bisect.bisect_right(starts, m.start(1)) - 1
         col = m.start(1) - starts[line] + 1
-        target, _ = resolve_import(m.group(1)[1:-1], path)
+        target, _ = resolve_import(m.group(1)[1:-1], path, import_path_for(path))
         span = Span(path, line + 1, col, line + 1, col + len(m.group(1)))
         first = first or span
         imports.setdefault(os.path.realpath(target) if target else None, span)

@@ -195,6 +195,16 @@ def settings_for(path, overrides: Overrides = Overrides()) -> Settings:
     return Configs(overrides).for_path(path)
 
 
+def import_path_for(path) -> tuple:
+    """The import-path of the configuration closest to ``path`` (what an
+    editor following an import of that file searches), () when that
+    configuration is broken: lint reports it (E902)."""
+    try:
+        return tuple(settings_for(path).import_path)
+    except MatcError:
+        return ()
+
+
 def _config_in(d: str) -> Optional[str]:
     """The configuration file of the directory ``d``: its matc.toml, else its
     pyproject.toml when that has a [tool.matc] table, however TOML spells it

@@ -14,7 +14,8 @@ from typing import Optional
 from matc.ir import fragments as ir
 from matc.diagnostics import INPUT, MatcError, Outcome, Severity, dedupe, diag, has_errors
 from matc.display import display, display_path
-from matc.system.inputs import ReadError, read_input, read_source, sniff, source_name, source_path
+from matc.readers.dispatch import read_input
+from matc.system.inputs import ReadError, read_source, sniff, source_name, source_path
 
 
 @dataclass

@@ -1,6 +1,6 @@
-"""Every input matc reads, by kind: language source, matc JSON, protocol
-bytes, VML.  Each loader turns its input into materials plus diagnostics and
-never raises on bad input.
+"""How matc reads the bytes of its inputs, and of what kind they are: language
+source, matc JSON, protocol bytes, VML (matc.readers.dispatch loads each kind
+into materials).
 
 Every file matc reads goes through :func:`read_file`: only a regular file (or
 standard input, which may be a pipe), and at most a bounded number of bytes,
@@ -15,14 +15,13 @@ import os
 import select
 import stat
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Optional
 
 from matc.diagnostics import Diagnostic, diag
 from matc.display import display_path
 from matc.limits import MAX_DATA_BYTES, MAX_TEXT_BYTES
-from matc.report import remember_source
 
 KINDS = ("mat", "json", "bytes", "vml")
 TEXT_KINDS = ("mat", "json")
@@ -290,21 +289,11 @@ def decode_text(data: bytes, name: str) -> tuple[Optional[str], list[Diagnostic]
     try:
         return data.decode("utf-8"), []
     except UnicodeDecodeError as e:
-        from matc.ir.fragments import Span
+        from matc.diagnostics import Span
         line = data[:e.start].count(b"\n") + 1
         col = e.start - (data.rfind(b"\n", 0, e.start) + 1) + 1
         return None, [diag("E112", f"{display_path(name)} is not UTF-8 text (byte 0x{data[e.start]:02x})",
                            Span(name, line, col, line, col + 1))]
-
-
-@dataclass
-class Input:
-    """One input file, read into materials."""
-    path: str                      # as given; "<stdin>" for -
-    kind: str
-    materials: list = field(default_factory=list)
-    diagnostics: list = field(default_factory=list)
-    imports: tuple = ()            # real paths of the files its imports read (.mat only)
 
 
 def sniff(path: str, data: bytes) -> str:
@@ -328,48 +317,3 @@ def sniff(path: str, data: bytes) -> str:
 
 def _limit(kind: Optional[str]) -> int:
     return MAX_TEXT_BYTES if kind in TEXT_KINDS else MAX_DATA_BYTES
-
-
-def read_input(path, kind: Optional[str] = None, data: Optional[bytes] = None,
-               import_path: Sequence[str] = (), *, approx_error: Optional[float] = None,
-               range_context=None) -> Input:
-    """Read and load ``path`` ("-": stdin; or a Source); ``data``, when given,
-    is its content already read (by a command that had to look at it first);
-    ``import_path``: more directories a source's imports are looked for in;
-    ``approx_error`` and ``range_context``: how source's built-ins lowered to
-    ramps are fitted (matc.frontend.loader.load_source; None: the defaults)."""
-    if isinstance(path, Source):
-        path, data = path.name, path.read() if data is None else data
-    path = os.fspath(path)
-    name = "<stdin>" if path == "-" else path
-    if data is None:
-        try:
-            data = read_source(path, _limit(kind))
-        except ReadError as e:
-            return Input(name, kind or "mat", [], [diag("E112", str(e))])
-    kind = kind or sniff(path, data)
-    if len(data) > _limit(kind):
-        return Input(name, kind, [], [diag("E112", _too_large(display_path(name), _limit(kind)))])
-    if kind == "bytes":
-        from matc.readers.wire import decode_stream
-        res = decode_stream(data, source=name)
-        return Input(name, kind, list(res.materials), list(res.diagnostics))
-    if kind == "vml":
-        try:
-            from matc.readers.vml import load_vml
-        except ImportError:
-            return Input(name, kind, [], [diag("E901", "this matc cannot read VML yet")])
-        res = load_vml(data, name)
-        return Input(name, kind, list(res.materials), list(res.diagnostics))
-    text, errs = decode_text(data, name)
-    if text is None:
-        return Input(name, kind, [], errs)
-    remember_source(name, text)
-    if kind == "json":
-        from matc.readers.json_graph import from_json
-        program, diags = from_json(text, name)
-        return Input(name, kind, list(program.materials) if program else [], list(diags))
-    from matc.frontend.loader import load_source
-    from matc.frontend.approximate import DEFAULT_APPROX_ERROR
-    loaded = load_source(text, name, import_path, approx_error or DEFAULT_APPROX_ERROR, range_context)
-    return Input(name, kind, loaded.materials, loaded.diagnostics, loaded.imports)
