@@ -32,19 +32,13 @@ from typing import Iterable, Optional
 from matc.diagnostics import Diagnostic, MatcError, diag
 from matc.ir.fragments import (BOOL, ENUM, MATRIX16, NAME, NODE, RAMP_POINTS, REAL, REF, Fragment, Material,
                                Program, links, wire_fields)
+from matc.ir.formats import CMD_FRAGMENT_CREATE, CMD_NODE_CREATE, NO_LINK, NODE_TYPE_MATERIAL, REAL64_ORDERS, U32_ANY
 from matc.ir.graph import successors, topological_order
 from matc.ir.printer import describe
 from matc.passes import writable_problems
 from matc.passes.cycles import detect_cycles
 
-CMD_NODE_CREATE = 10
-CMD_FRAGMENT_CREATE = 68
-NODE_TYPE_MATERIAL = 2
-NO_LINK = 0xFFFF
-U32_ANY = 0xFFFFFFFF          # "server chooses": never a usable node id here
 MAX_COMMAND_BYTES = 1496      # 1500-byte packet less its u32 packet id
-
-REAL64_ORDERS = ("reference", "big-endian")
 
 _U8, _U16, _U32 = struct.Struct(">B"), struct.Struct(">H"), struct.Struct(">I")
 _WORDS = struct.Struct(">II")

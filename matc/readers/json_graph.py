@@ -21,11 +21,10 @@ from json.decoder import scanstring
 from json.scanner import NUMBER_RE
 from typing import Optional
 
-from matc.backends.json_graph import (POINT_KEYS, SPECIAL_REALS, TYPES_BY_NAME,
-                                      VERSION)
 from matc.diagnostics import Diagnostic, diag
 from matc.ir.fragments import (ENUM, FRAGMENT_CLASSES, MATRIX16, NODE, NO_NODE, RAMP_POINTS, REAL, REF,
                                Material, Program, RampPoint, Span, wire_fields)
+from matc.ir.formats import POINT_KEYS, SPECIAL_REALS, TYPES_BY_NAME, VERSION
 from matc.limits import MAX_JSON_DEPTH
 from matc.readers import schema_check
 from matc.system.inputs import split_bom, without_bom

@@ -43,7 +43,7 @@ from matc.diagnostics import Diagnostic, Severity, diag
 from matc.ir.fragments import (BOOL, ENUM, FRAGMENT_CLASSES, MATRIX16, NAME, NAME_MAX_BYTES, NODE,
                   RAMP_POINTS, REAL, REF, Fragment, FragmentType, Material, RampPoint, Span,
                   wire_fields)
-from matc.backends.wire import (CMD_FRAGMENT_CREATE, CMD_NODE_CREATE, NO_LINK, NODE_TYPE_MATERIAL,
+from matc.ir.formats import (CMD_FRAGMENT_CREATE, CMD_NODE_CREATE, NO_LINK, NODE_TYPE_MATERIAL,
                    REAL64_ORDERS, U32_ANY)
 
 RAMP_READ_MAX = 48          # what the reference receiver reads at most
