@@ -1,0 +1,107 @@
+"""matc's modules import one another without a cycle, and the layers'
+contracts see every import.
+
+grimp (the graph import-linter's contracts are checked on, pyproject.toml
+[tool.importlinter]) reads every import statement, the function-local ones
+kept for start-up time too, so a cycle or an upward import cannot hide in a
+function.  The contracts themselves run in .ci/test (lint-imports); here: no
+module is part of a cycle (a package's __init__ counts as a module), and the
+two things the contracts rely on, checked on a small package of their own."""
+from __future__ import annotations
+
+import textwrap
+
+import grimp
+
+
+def import_cycles(graph) -> list[list[str]]:
+    """Every set of modules that import each other round a circle (the
+    strongly connected components of more than one module, Tarjan's
+    algorithm without recursion), each sorted, in order."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found = []
+    for root in sorted(graph.modules):
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph.find_modules_directly_imported_by(root))))]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            module, imported = work[-1]
+            step = next(imported, None)
+            if step is not None:
+                if step not in index:
+                    index[step] = low[step] = len(index)
+                    stack.append(step)
+                    on_stack.add(step)
+                    work.append((step, iter(sorted(graph.find_modules_directly_imported_by(step)))))
+                elif step in on_stack:
+                    low[module] = min(low[module], index[step])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[module])
+            if low[module] == index[module]:
+                component = []
+                while True:
+                    top = stack.pop()
+                    on_stack.discard(top)
+                    component.append(top)
+                    if top == module:
+                        break
+                if len(component) > 1:
+                    found.append(sorted(component))
+    return sorted(found)
+
+
+def _shown(graph, cycles) -> str:
+    """Each cycle's imports, with the lines that make them (what to break)."""
+    lines = []
+    for cycle in cycles:
+        members = set(cycle)
+        lines.append(f"{len(cycle)} modules: {', '.join(cycle)}")
+        for module in cycle:
+            for other in sorted(graph.find_modules_directly_imported_by(module) & members):
+                for d in graph.get_import_details(importer=module, imported=other):
+                    lines.append(f"  {module} -> {other} (l.{d['line_number']}: {d['line_contents']})")
+    return "\n".join(lines)
+
+
+def test_matc_has_no_import_cycles():
+    graph = grimp.build_graph("matc", cache_dir=None)
+    assert len(graph.modules) > 100         # the whole package was read
+    cycles = import_cycles(graph)
+    assert cycles == [], "import cycles among matc's modules:\n" + _shown(graph, cycles)
+
+
+def _package(tmp_path, monkeypatch, files: dict) -> grimp.ImportGraph:
+    pkg = tmp_path / "layered_probe"
+    pkg.mkdir()
+    for name, text in {"__init__.py": "", **files}.items():
+        (pkg / name).write_text(textwrap.dedent(text))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    return grimp.build_graph("layered_probe", cache_dir=None)
+
+
+def test_a_cycle_through_a_function_local_import_is_found(tmp_path, monkeypatch):
+    graph = _package(tmp_path, monkeypatch, {
+        "high.py": "from layered_probe import low\n",
+        "low.py": "def later():\n    from layered_probe import high\n    return high\n",
+        "alone.py": "import os\n",
+    })
+    assert import_cycles(graph) == [["layered_probe.high", "layered_probe.low"]]
+
+
+def test_a_layer_importing_upwards_inside_a_function_breaks_the_layers(tmp_path, monkeypatch):
+    """What import-linter's layers contract asks grimp, on an upward import
+    kept inside a function (as matc keeps its lazy ones)."""
+    graph = _package(tmp_path, monkeypatch, {
+        "high.py": "from layered_probe import low\n",
+        "low.py": "def later():\n    from layered_probe.high import x\n    return x\n",
+    })
+    broken = graph.find_illegal_dependencies_for_layers(layers=("high", "low"), containers={"layered_probe"})
+    assert [(d.importer, d.imported) for d in broken] == [("layered_probe.low", "layered_probe.high")]
