@@ -10,7 +10,7 @@ so that load from other processes falls on all of them alike:
   read-back (gl_engine.bake_image_gl's run time; shader compiled before);
 * gl engine: bake.bake_array with engine gl (compute form, band by band);
 * numpy, band workers: bake.bake_array with the numpy evaluator, its bands
-  in band worker processes already started (matc.runtime.workers: one per
+  in band worker processes already started (matc.engines.workers: one per
   CPU, as a process that has baked before has them), their CPU time counted;
 * numpy, one process: the same with $MATC_BAKE_PROCESSES=1;
 * matc bake: the whole command with its default engine (auto), a half EXR,
@@ -52,13 +52,13 @@ def main() -> int:
     args = ap.parse_args()
 
     import numpy as np
-    from matc.runtime.bake import BakeSettings, bake_array, bake_to_file, encoding_of
-    from matc.runtime.image_files import ImageWriter
+    from matc.engines.bands import BakeSettings, bake_array, bake_to_file, encoding_of
+    from matc.imageio.files import ImageWriter
     from matc.cli import main as cli_main
     from matc.compiler import compile_paths
     from matc.ir.context import BakeContext
-    from matc.runtime.gl_engine import Timings, bake_image_gl, gl_refusal, gl_context
-    from matc.runtime import workers
+    from matc.engines.gl_compute import Timings, bake_image_gl, gl_refusal, gl_context
+    from matc.engines import workers
 
     why = gl_refusal()
     if why is not None:
@@ -177,7 +177,7 @@ def _cpu() -> float:
 
 
 def _workers_cpu() -> float:
-    from matc.runtime import workers
+    from matc.engines import workers
     pool, total = workers.running(), 0.0
     for w in (pool.workers.values() if pool else ()):
         try:

@@ -36,11 +36,11 @@ def main() -> int:
     os.environ.setdefault("MESA_SHADER_CACHE_DISABLE", "true")
 
     import numpy as np
-    from matc.runtime.bake import BakeSettings, bake_array
+    from matc.engines.bands import BakeSettings, bake_array
     from matc.backends.glsl import emit_glsl
     from matc.compiler import compile_paths
     from matc.ir.context import BakeContext
-    from matc.runtime.gl_engine import GlUnavailable, _compile, bake_image_gl, gl_context
+    from matc.engines.gl_compute import GlUnavailable, _compile, bake_image_gl, gl_context
     from matc.ir.fragments import Program
 
     try:

@@ -21,7 +21,7 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     from hypothesis import HealthCheck, given, seed, settings, strategies as st
-    from matc.runtime.gl_engine import gl_available
+    from matc.engines.gl_compute import gl_available
     import test_glsl_gl as t
 
     ok, why = gl_available()

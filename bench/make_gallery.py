@@ -23,7 +23,7 @@ sys.path.insert(0, str(ROOT))
 
 import matc  # noqa: E402
 from matc.diagnostics import MatcError  # noqa: E402
-from matc.runtime.preview import render_gallery  # noqa: E402
+from matc.run.preview import render_gallery  # noqa: E402
 from matc.report import format_text  # noqa: E402
 
 STDLIB = ROOT / "stdlib_materials"

@@ -3,7 +3,7 @@
     python bench/make_stdlib_bitmaps.py [--out stdlib_materials/bitmaps]
 
 A texture's bitmap node N that no scene or --bitmap binds is read from
-bitmaps/N.png beside the material (matc.runtime.default_bitmaps); these are
+bitmaps/N.png beside the material (matc.run.default_bitmaps); these are
 the stdlib's: 4.png, an 8 x 8 checker board (checker.mat), and 7.png, a
 32 x 32 speckled stone (lod.mat).  Deterministic: running it again writes the
 same bytes.
@@ -19,7 +19,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from matc.runtime.preview import write_image  # noqa: E402
+from matc.run.preview import write_image  # noqa: E402
 
 OUT = ROOT / "stdlib_materials" / "bitmaps"
 

@@ -2,7 +2,7 @@
 
     python bench/make_studio_env.py [--out matc/data/environments/studio.exr]
 
-matc.runtime.studio says what is in it.  Deterministic: running it again
+matc.run.studio says what is in it.  Deterministic: running it again
 without changes to matc rewrites the same pixels (tests/test_preview_env.py
 checks that the bundled file is what this draws).
 """
@@ -15,7 +15,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from matc.runtime.studio import STUDIO_ENVIRONMENT, write_studio  # noqa: E402
+from matc.run.studio import STUDIO_ENVIRONMENT, write_studio  # noqa: E402
 
 
 def main(argv=None) -> int:

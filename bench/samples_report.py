@@ -26,10 +26,10 @@ def main() -> None:
     ap.add_argument("--format", choices=("png", "png16", "exr"), default="png")
     args = ap.parse_args()
     from matc.compiler import compile_paths
-    from matc.runtime import sampling
-    from matc.runtime.bake import BakeSettings
+    from matc.run import sampling
+    from matc.engines.bands import BakeSettings
     from matc.ir.context import BakeContext
-    from matc.runtime.render import source_bitmaps
+    from matc.run.runs import source_bitmaps
     kind, bits = ("png", 16) if args.format == "png16" else (args.format, None)
     print(f"--samples auto at {args.size}x{args.size}, {args.format}")
     print(f"{'material':16} {'samples':>7} {'error (steps)':>13} {'met':>4} {'seconds':>8}  tried")

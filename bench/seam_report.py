@@ -3,7 +3,7 @@
 For every stdlib material and output (color, and displacement where it has
 one), front side, bakes it with and without --tileable (numpy engine, 1
 sample, the default bake context; the gallery's bitmaps for the textured
-ones) and prints the seam measure of matc.runtime.seam: the largest
+ones) and prints the seam measure of matc.run.seam: the largest
 difference across the wrap (last column against first, last row against
 first) over the largest difference of neighbouring pixels inside, so 1 or
 less means the wrap is no larger than any step inside the texture.  Then,
@@ -20,8 +20,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from matc import api  # noqa: E402
-from matc.runtime.bake import BakeSettings  # noqa: E402
-from matc.runtime.seam import seam  # noqa: E402
+from matc.engines.bands import BakeSettings  # noqa: E402
+from matc.run.seam import seam  # noqa: E402
 
 STDLIB = ROOT / "stdlib_materials"
 

@@ -12,7 +12,7 @@ _API = ("compile", "lint", "fmt", "import_", "bake_texture", "bake_set", "render
         "Source",
         "ContextOptions", "exit_status")
 #: Loaded only when asked for: the bake settings bring numpy.
-_RUNTIME = {"BakeSettings": "matc.runtime.bake", "MapOptions": "matc.runtime.maps"}
+_RUNTIME = {"BakeSettings": "matc.engines.bands", "MapOptions": "matc.run.maps"}
 
 
 def __getattr__(name):

@@ -36,18 +36,18 @@ __all__ = ["Source", "ContextOptions", "exit_status", "compile", "lint", "fmt", 
 
 if TYPE_CHECKING:       # for readers and type checkers; at run time see __getattr__
     from matc.readers.importer import Imported, import_source as import_
-    from matc.runtime.render import (Baked, Benched, ContextOptions, Previewed, Sheeted, bake_texture, bench,
+    from matc.run.runs import (Baked, Benched, ContextOptions, Previewed, Sheeted, bake_texture, bench,
                                      render_preview, render_sheet)
-    from matc.runtime.render_set import BakedSet, bake_set
+    from matc.run.set_run import BakedSet, bake_set
 
 #: Defined elsewhere and loaded on first use: ``matc lint`` never pays for
 #: the importer's or the renderer's imports.
 _ELSEWHERE = {"Imported": ("matc.readers.importer", "Imported"),
               "import_": ("matc.readers.importer", "import_source"),
-              **{n: ("matc.runtime.render", n) for n in ("Baked", "Benched", "ContextOptions", "Previewed", "Sheeted",
+              **{n: ("matc.run.runs", n) for n in ("Baked", "Benched", "ContextOptions", "Previewed", "Sheeted",
                                                           "bake_texture", "bench", "render_preview",
                                                           "render_sheet")},
-              **{n: ("matc.runtime.render_set", n) for n in ("BakedSet", "bake_set")}}
+              **{n: ("matc.run.set_run", n) for n in ("BakedSet", "bake_set")}}
 
 
 def __getattr__(name):

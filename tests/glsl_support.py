@@ -65,7 +65,7 @@ def assert_glslang_ok(source: str, stage: str):
 
 
 def require_gl():
-    from matc.runtime.gl_engine import gl_available
+    from matc.engines.gl_compute import gl_available
     ok, why = gl_available()
     if not ok:
         pytest.skip(why)

@@ -217,7 +217,7 @@ def test_import_of_nothing():
 
 
 def test_bake_to_pixels_and_to_a_file(tmp_path):
-    from matc.runtime.bake import BakeSettings
+    from matc.engines.bands import BakeSettings
     settings = BakeSettings(width=3, height=2)
     mem = matc.bake_texture(matc.Source(RED, "red.mat"), settings=settings)
     assert mem.ok and mem.material == "red" and mem.pixels.shape == (2, 3, 3)
@@ -234,7 +234,7 @@ def test_bake_problems_carry_their_exit_class(tmp_path):
     lacks = matc.bake_texture(matc.Source(READS_A, "a.mat"))
     assert [d.code for d in lacks.diagnostics] == ["E700"] and lacks.exit_status() == 1
     given = matc.bake_texture(matc.Source(READS_A, "a.mat"), context=matc.ContextOptions(layers=["a=u"]),
-                              settings=__import__("matc.runtime.bake").runtime.bake.BakeSettings(width=2, height=2))
+                              settings=__import__("matc.engines.bands").engines.bands.BakeSettings(width=2, height=2))
     assert given.ok
     two = matc.bake_texture(matc.Source(TWO, "two.mat"))
     assert two.exit_status() == 2 and "choose one with --material" in two.diagnostics[0].message
@@ -245,7 +245,7 @@ def test_bake_problems_carry_their_exit_class(tmp_path):
 
 
 def test_preview_pixels():
-    from matc.runtime.preview import PreviewSettings
+    from matc.run.preview import PreviewSettings
     res = matc.render_preview(matc.Source(RED, "red.mat"), settings=PreviewSettings(size=8, samples=1))
     assert res.ok and res.pixels.shape == (8, 8, 3)
 

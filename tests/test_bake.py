@@ -10,8 +10,8 @@ import OpenImageIO as oiio
 import pytest
 from click.testing import CliRunner
 
-from matc.runtime import bake
-from matc.runtime.bake import BakeSettings, bake_array, bake_to_file
+from matc.engines import bands as bake
+from matc.engines.bands import BakeSettings, bake_array, bake_to_file
 from matc.cli import cli
 from matc.ir.context import BakeContext
 from matc.diagnostics import MatcError
@@ -234,7 +234,7 @@ STDLIB = sorted(p for p in (Path(__file__).resolve().parent.parent / "stdlib_mat
 @pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
 def test_every_stdlib_material_bakes_or_names_what_it_needs(path, tmp_path):
     from matc.compiler import compile_paths
-    from matc.runtime.evaluate import check_context
+    from matc.engines.evaluate import check_context
     res = compile_paths([str(path)])
     assert res.program is not None
     for m in res.program.materials:

@@ -13,8 +13,8 @@ import pytest
 
 import matc
 from matc.diagnostics import MatcError
-from matc.runtime.bake import BakeSettings
-from matc.runtime.maps import MapOptions
+from matc.engines.bands import BakeSettings
+from matc.run.maps import MapOptions
 
 ROOT = Path(__file__).resolve().parent.parent
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
@@ -202,7 +202,7 @@ def test_absolute_height_keeps_the_values():
 
 def test_maps_share_their_subgraphs(monkeypatch):
     from matc.ir.fragments import Noise
-    from matc.runtime import evaluate as ev
+    from matc.engines import evaluate as ev
     calls = {}
     real = ev._Evaluator.fragment
 
@@ -246,7 +246,7 @@ def test_names_that_collide_after_cleaning(tmp_path):
     res = matc.bake_set(matc.Source(text, "a.mat"), str(tmp_path / "{map}"), maps=["color", "albedo"],
                         settings=small())
     assert res.exit_status() == 2       # no extension: E901 before any work
-    from matc.runtime.render_set import output_paths
+    from matc.run.set_run import output_paths
     with pytest.raises(MatcError) as e:
         output_paths("out/{material}.png", ["a b", "a_b"], ["color"])
     assert "to one file" in e.value.diagnostics[0].message
@@ -339,7 +339,7 @@ def test_a_normalised_height_map_bakes_in_the_memory_of_a_small_one(tmp_path):
 @pytest.mark.parametrize("height_range", ["normalized", "absolute"])
 def test_a_spooled_height_file_is_the_height_baked_to_memory(tmp_path, height_range):
     # 256 rows are four bands: spooled, ranged and read back band by band
-    from matc.runtime.bake_set import normalized
+    from matc.run.set_baker import normalized
     options = MapOptions(height_range=height_range)
     want = baked(NOISY, ["height"], n=256, options=options, samples=1).pixels["m"]["height"]
     res = matc.bake_set(matc.Source(NOISY, "m.mat"), str(tmp_path / "{map}.exr"), maps=["height"],

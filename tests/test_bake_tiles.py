@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from matc.frontend.loader import load_source
-from matc.runtime import bake
-from matc.runtime.bake import BakeSettings, bake_array
+from matc.engines import bands as bake
+from matc.engines.bands import BakeSettings, bake_array
 
 SOURCE = '''material m {
     uv = geometry("map_u", "map_v", "")

@@ -10,10 +10,10 @@ import pytest
 
 from matc.diagnostics import MatcError
 from matc.frontend.loader import load_source
-from matc.runtime import bake
-from matc.runtime.bake import BakeSettings, bake_array, bake_to_file, metadata
+from matc.engines import bands as bake
+from matc.engines.bands import BakeSettings, bake_array, bake_to_file, metadata
 from matc.ir.context import BakeContext
-from matc.runtime.image_files import ImageWriter
+from matc.imageio.files import ImageWriter
 
 SOURCE = '''material m {
     n = noise(perlin, geometry("map_u", "map_v", "") * 8)

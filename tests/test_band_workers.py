@@ -1,4 +1,4 @@
-"""Band workers (matc.runtime.workers): a numpy bake's bands in other
+"""Band workers (matc.engines.workers): a numpy bake's bands in other
 processes give the same pixels bit for bit; a worker that dies has its bands
 baked by the caller; a worker's error is raised in the caller with its
 diagnostics; a script without a ``__main__`` guard is not run again; a
@@ -20,10 +20,10 @@ import pytest
 
 from matc.compiler import compile_paths
 from matc.diagnostics import MatcError
-from matc.runtime import workers
-from matc.runtime.bake import BakeSettings, bake_array, band_rows, numpy_engine
+from matc.engines import workers
+from matc.engines.bands import BakeSettings, bake_array, band_rows, numpy_engine
 from matc.ir.context import BakeContext
-from matc.runtime.evaluate import load_image
+from matc.engines.evaluate import load_image
 
 ROOT = Path(__file__).resolve().parent.parent
 MATERIAL = ROOT / "bench" / "materials" / "noise_ramp_light.mat"
@@ -111,7 +111,7 @@ def test_small_bakes_start_no_workers(tmp_path):
     code = textwrap.dedent(f"""
         import sys; sys.path.insert(0, {str(ROOT)!r})
         import matc
-        from matc.runtime import workers
+        from matc.engines import workers
         matc.bake_texture({str(MATERIAL)!r}, {str(tmp_path / 'small.png')!r},
                           settings=matc.BakeSettings(width=256, height=256, engine="numpy"))
         print(workers._POOL is None)
@@ -132,7 +132,7 @@ def test_a_script_without_a_main_guard_is_not_run_again(tmp_path):
         with open({str(log)!r}, "a") as f:
             f.write(f"{{os.getpid()}}\\n")
         import matc
-        from matc.runtime import workers
+        from matc.engines import workers
         workers.pool().wait_ready(120)
         matc.bake_texture({str(MATERIAL)!r}, {str(tmp_path / 'out.exr')!r},
                           settings=matc.BakeSettings(width=1024, height=1024, engine="numpy"))

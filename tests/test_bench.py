@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from cli_support import matc
 
-from matc.runtime import benchmark as bm
+from matc.run import benchmark as bm
 from matc.compiler import compile_paths
 from matc.ir.context import BakeContext
 from matc.diagnostics import MatcError

@@ -15,7 +15,7 @@ from matc.frontend.loader import load_source
 from matc.ir import fragments as ir
 from matc.ir.fragments import Clamp, Color, Matrix, Ramp
 from matc.passes import run_pipeline
-from matc.runtime.evaluate import evaluate
+from matc.engines.evaluate import evaluate
 
 F64 = np.float64
 

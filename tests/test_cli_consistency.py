@@ -142,7 +142,7 @@ def test_a_wide_preview_is_the_square_one_with_more_backdrop():
     wide preview are the square preview."""
     import numpy as np
     from matc.frontend.loader import load_source
-    from matc.runtime.preview import PreviewSettings, render
+    from matc.run.preview import PreviewSettings, render
     material = load_source(MARBLE.read_text(), str(MARBLE)).materials[0]
     square = render(material, PreviewSettings(size=16, samples=1))
     wide = render(material, PreviewSettings(size=32, height=16, samples=1))

@@ -22,8 +22,8 @@ from matc.frontend.loader import load_source
 from matc.ir import fragments as ir
 from matc.ir.graph import same_graph
 from matc.passes import run_pipeline
-from matc.runtime.bake import BakeSettings, bake_array, bake_to_file
-from matc.runtime.image_files import REC709_CHROMATICITIES
+from matc.engines.bands import BakeSettings, bake_array, bake_to_file
+from matc.imageio.files import REC709_CHROMATICITIES
 from matc.srgb import hex_levels, hex_to_linear, srgb_encode
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -300,7 +300,7 @@ def test_lod_fallback_looks_like_its_texture_from_afar(tmp_path):
     sRGB it is #c2bdb6, and path B still looks like path A from afar."""
     from matc.compiler import compile_paths
     from matc.ir.context import BakeContext
-    from matc.runtime.render import source_bitmaps
+    from matc.run.runs import source_bitmaps
     lod = os.path.join(ROOT, "stdlib_materials", "lod.mat")
     (m,) = compile_paths([lod]).program.materials
     bitmaps = source_bitmaps(lod, None, [m])

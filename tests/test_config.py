@@ -288,7 +288,7 @@ def _project(tmp_path: Path) -> Path:
 def _every_entry_point(f: Path):
     """What lint, compile, bake and the language server make of ``f``."""
     from matc.lsp.lint_worker import lint as lsp_lint      # what the server's lint processes run
-    from matc.runtime.bake import BakeSettings
+    from matc.engines.bands import BakeSettings
     text = f.read_text()
     baked = api.bake_texture(str(f), settings=BakeSettings(width=2, height=2))
     return (codes(api.lint(str(f))), codes(api.lint(api.Source(text, str(f)))),

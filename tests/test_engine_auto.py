@@ -16,13 +16,13 @@ import OpenImageIO as oiio
 import pytest
 from click.testing import CliRunner
 
-from matc.runtime import bake
+from matc.engines import bands as bake
 
-from matc.runtime import engines
-from matc.runtime import image_files
+from matc.engines import registry as engines
+from matc.imageio import files as image_files
 
-from matc.runtime import noise
-from matc.runtime.bake import BakeSettings, bake_array, bake_to_file, resolve_engine
+from matc.engines import noise
+from matc.engines.bands import BakeSettings, bake_array, bake_to_file, resolve_engine
 from matc.cli import cli
 from matc.compiler import compile_paths
 from matc.diagnostics import MatcError
@@ -38,7 +38,7 @@ def material(path=MARBLE):
 
 
 def gl_or_skip():
-    from matc.runtime.gl_engine import gl_refusal
+    from matc.engines.gl_compute import gl_refusal
     why = gl_refusal()
     if why is not None:
         pytest.skip(why)
@@ -107,7 +107,7 @@ def test_gl_and_numpy_bake_the_same_bits_in_any_bands(samples, output):
 @pytest.mark.gl
 def test_gl_compute_bands_match_one_dispatch_over_the_whole_plane():
     gl_or_skip()
-    from matc.runtime.gl_engine import bake_image_gl
+    from matc.engines.gl_compute import bake_image_gl
     m = material()
     whole = bake_image_gl(m, width=70, height=45)
     banded = bake_array(m, BakeSettings(width=70, height=45, engine="gl"), band_points=70 * 4)
@@ -123,7 +123,7 @@ def test_gl_bakes_past_the_texture_size_limit_as_numpy_does():
     such image and says so only through glGetError; the engine bakes it in
     tiles, bit for bit numpy's (it was garbage and NaN, exit 0)."""
     gl_or_skip()
-    from matc.runtime.gl_engine import gl_limits
+    from matc.engines.gl_compute import gl_limits
     m = material()
     big = gl_limits().texture + 16
     for w, h in ((big, 4), (4, big)):
@@ -139,7 +139,7 @@ def test_gl_splits_its_work_to_any_limits(monkeypatch, samples):
     """Images, work group counts and storage buffers far smaller than GL's
     minimums: tiles across and down, chunks of points; the same bits."""
     gl_or_skip()
-    from matc.runtime import gl_engine
+    from matc.engines import gl_compute as gl_engine
     monkeypatch.setattr(gl_engine, "gl_limits", lambda: gl_engine.GlLimits(16, (1, 3, 1), 2048))
     assert len(gl_engine.image_tiles(53, 37)) == 7 * 3       # 8 (one group) x 16 (the texture) at most
     assert gl_engine._points_chunk(3) == 64 and gl_engine._points_chunk(20) == 2048 // 80
@@ -154,7 +154,7 @@ def test_a_gl_error_is_an_error_not_garbage(monkeypatch):
     """A driver that refuses what its limits promised (here: limits believed
     too large) raises E901 naming the GL error; nothing is baked from it."""
     gl_or_skip()
-    from matc.runtime import gl_engine
+    from matc.engines import gl_compute as gl_engine
     real = gl_engine.gl_limits()
     monkeypatch.setattr(gl_engine, "gl_limits", lambda: gl_engine.GlLimits(real.texture * 4, real.groups,
                                                                          real.storage))
@@ -174,7 +174,7 @@ material pictured {
 @pytest.mark.gl
 def test_a_bitmap_past_the_texture_size_limit_bakes_with_numpy_and_says_so(tmp_path, monkeypatch):
     gl_or_skip()
-    from matc.runtime import gl_engine
+    from matc.engines import gl_compute as gl_engine
     from matc.ir.context import BakeContext
     monkeypatch.setattr(gl_engine, "gl_limits", lambda: gl_engine.GlLimits(16, (65535,) * 3, 1 << 27))
     picture = tmp_path / "wide.exr"
@@ -420,7 +420,7 @@ def test_gl_asked_for_in_a_forked_child_refuses_the_inherited_context(tmp_path):
 
 
 def test_auto_takes_numpy_for_a_material_too_large_for_a_shader_compiler():
-    from matc.runtime.bake import AUTO_GL_MAX_FRAGMENTS, resolve_engine
+    from matc.engines.bands import AUTO_GL_MAX_FRAGMENTS, resolve_engine
     from matc.frontend.loader import load_source
     chain = "".join(f"  x{i} = x{i - 1} * 0.5\n" for i in range(1, AUTO_GL_MAX_FRAGMENTS + 1))
     m = load_source("material m {\n  x0 = rgb(1, 1, 1)\n" + chain

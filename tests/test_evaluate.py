@@ -10,7 +10,7 @@ import pytest
 from matc.ir import fragments as ir
 from matc.ir.context import BakeContext, Environment, LightSource
 from matc.diagnostics import MatcError
-from matc.runtime.evaluate import check_context, evaluate, needed, output_root, plane_points
+from matc.engines.evaluate import check_context, evaluate, needed, output_root, plane_points
 from matc.frontend.loader import load_source
 from matc.ir.fragments import (Alternative, Blender, BlendType, Color, Geometry, Material, Output, Ramp, RampChannel,
                      RampPoint, RampType, Texture)

@@ -7,7 +7,7 @@ import pytest
 
 from matc.ir.context import BakeContext, Environment
 from matc.diagnostics import MatcError
-from matc.runtime.evaluate import check_context, evaluate, load_image, plane_points
+from matc.engines.evaluate import check_context, evaluate, load_image, plane_points
 from matc.frontend.loader import load_source
 
 F64 = np.float64
@@ -161,7 +161,7 @@ def huge_png(path, width=16385, height=16384):
 
 
 def test_a_bitmap_above_the_limit_is_refused_from_its_header(tmp_path, monkeypatch):
-    import matc.runtime.evaluate as evaluate_mod
+    import matc.engines.evaluate as evaluate_mod
     path = write(tmp_path / "b.exr", np.zeros((4, 5, 3)))
     cached = write(tmp_path / "c.exr", np.zeros((4, 5, 3)))
     assert load_image(cached).pixels.shape == (4, 5, 3)

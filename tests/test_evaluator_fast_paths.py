@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from matc.frontend.loader import load_source
-from matc.runtime import noise, numpy_xp
+from matc.engines import noise; from matc.engines import numpy_xp
 from matc.ir.context import BakeContext
-from matc.runtime.evaluate import evaluate, plane_points
-from matc.runtime.numpy_xp import NumpyMath
+from matc.engines.evaluate import evaluate, plane_points
+from matc.engines.numpy_xp import NumpyMath
 from matc.semantics.xp import SCALAR, channelwise
 
 
@@ -97,7 +97,7 @@ def test_plan_is_per_context_and_dtype():
 
 
 def test_numpy_bands_run_on_one_thread_unless_asked(monkeypatch):
-    from matc.runtime import bake
+    from matc.engines import bands as bake
     monkeypatch.delenv("MATC_BAKE_THREADS", raising=False)
     assert bake._threads() == 1
     monkeypatch.setenv("MATC_BAKE_THREADS", "3")
@@ -107,7 +107,7 @@ def test_numpy_bands_run_on_one_thread_unless_asked(monkeypatch):
 
 
 def test_bands_on_several_threads_are_the_bands_on_one():
-    from matc.runtime.bake import BakeSettings, bake_bands
+    from matc.engines.bands import BakeSettings, bake_bands
     from matc.compiler import compile_paths
     from pathlib import Path
     (m,) = compile_paths([str(Path(__file__).resolve().parent.parent / "stdlib_materials" / "marble.mat")]) \

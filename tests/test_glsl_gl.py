@@ -23,7 +23,7 @@ from glsl_support import STAGE, assert_glslang_all_ok, functions_harness, requir
 from matc.backends.glsl import FORMS, VERSIONS, emit_glsl
 from matc.compiler import compile_paths
 from matc.ir.context import BakeContext, Environment, LightSource
-from matc.runtime.evaluate import evaluate, plane_points
+from matc.engines.evaluate import evaluate, plane_points
 from matc.ir.fragments import FragmentType, Geometry, Material, Program, Texture
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -171,7 +171,7 @@ CONTEXTS = {
 @pytest.mark.gl
 def test_stdlib_on_gl_matches_evaluator(path, ctxname, images):
     require_gl()
-    from matc.runtime.gl_engine import bake_image_gl, evaluate_gl
+    from matc.engines.gl_compute import bake_image_gl, evaluate_gl
     program = _stdlib(path)
     ctx = _context_for(program, images, **CONTEXTS[ctxname])
     for m, label, side in _sides(program):
@@ -205,7 +205,7 @@ def _extreme_points(n_extra: int = 0, seed: int = 3):
 @pytest.mark.gl
 def test_stdlib_on_gl_matches_evaluator_at_extremes(path, images):
     require_gl()
-    from matc.runtime.gl_engine import evaluate_gl
+    from matc.engines.gl_compute import evaluate_gl
     program = _stdlib(path)
     pts, n = _extreme_points(200)
     for ctxname in ("default", "sky+point"):
@@ -220,7 +220,7 @@ def test_stdlib_on_gl_matches_evaluator_at_extremes(path, images):
 @pytest.mark.gl
 def test_golden_programs_on_gl(name, images):
     require_gl()
-    from matc.runtime.gl_engine import evaluate_gl
+    from matc.engines.gl_compute import evaluate_gl
     program = _golden_programs()[name]
     pts, n = _extreme_points(100)
     ctx = _context_for(program, images, environment=Environment("sky"))
@@ -237,7 +237,7 @@ def test_golden_programs_on_gl(name, images):
 @pytest.mark.gl
 def test_environment_image_and_irradiance(images, tmp_path):
     require_gl()
-    from matc.runtime.gl_engine import evaluate_gl
+    from matc.engines.gl_compute import evaluate_gl
     src = tmp_path / "e.mat"
     src.write_text("material env {\n output color(front: reflection(falloff: 0.3) + "
                    "transparency(ior: 1.4) + light(ambient))\n}\n")
@@ -305,7 +305,7 @@ def _constant_ramp_reached(m: Material, label: str, side: str, ctx) -> bool:
     compares part of the way in float32 and can pick another segment when
     positions collapse in float32 (a difference between evaluator and
     folder, reported; -O1 folds such ramps away)."""
-    from matc.runtime.evaluate import needed, output_root, reads
+    from matc.engines.evaluate import needed, output_root, reads
     from matc.ir.fragments import Ramp
     from matc.diagnostics import MatcError
     try:
@@ -329,7 +329,7 @@ def check_random_graph(m: Material, seed: int):
     or refuses it with the same diagnostic codes (bench/fuzz_glsl.py runs this
     many more times)."""
     from matc.diagnostics import MatcError
-    from matc.runtime.gl_engine import evaluate_gl
+    from matc.engines.gl_compute import evaluate_gl
     pts, n = _extreme_points(60, seed)
     rng = np.random.default_rng(seed)
     for l in _layer_names(m):
@@ -369,7 +369,7 @@ def test_random_graphs_on_gl_match_evaluator(m, seed):
 @pytest.mark.gl
 def test_bake_engine_gl_matches_numpy(path):
     require_gl()
-    from matc.runtime.bake import BakeSettings, bake_array
+    from matc.engines.bands import BakeSettings, bake_array
     (m,) = _stdlib(path).materials
     for samples in (1, 4):
         s = BakeSettings(width=40, height=30, samples=samples)
@@ -379,7 +379,7 @@ def test_bake_engine_gl_matches_numpy(path):
 
 
 def test_bake_engine_gl_refuses_float64():
-    from matc.runtime.bake import BakeSettings, bake_array
+    from matc.engines.bands import BakeSettings, bake_array
     from matc.diagnostics import MatcError
     (m,) = _stdlib(STDLIB[0]).materials
     with pytest.raises(MatcError) as e:
@@ -407,7 +407,7 @@ def test_non_finite_classes_where_glsl_keeps_them(tmp_path, images):
     the inputs come out of ramps, clamps, noise, textures, division and
     subtraction with the evaluator's class (NaN, +inf, -inf) exactly."""
     require_gl()
-    from matc.runtime.gl_engine import evaluate_gl
+    from matc.engines.gl_compute import evaluate_gl
     src = tmp_path / "carry.mat"
     src.write_text(CARRY)
     (m,) = _stdlib(src).materials
@@ -467,7 +467,7 @@ def _vertex_shader(version: str, inputs) -> str:
 @pytest.mark.gl
 def test_fragment_form_draws_the_evaluator_values(name, version):
     require_gl()
-    from matc.runtime.gl_engine import _records, gl_context
+    from matc.engines.gl_compute import _records, gl_context
     program = _stdlib(ROOT / "stdlib_materials" / f"{name}.mat")
     (m,) = program.materials
     ctx = BakeContext()
@@ -514,13 +514,13 @@ def test_fragment_form_draws_the_evaluator_values(name, version):
 @pytest.mark.parametrize("kind", [0, 1, 2, 3])
 @pytest.mark.gl
 def test_noise_matches_noise_module_everywhere(kind):
-    """The four noise types against matc.runtime.noise in float32, at coordinates of
+    """The four noise types against matc.engines.noise in float32, at coordinates of
     every sign and magnitude (the lattice wraps, the cell index of negative
     coordinates, 1e7 and beyond where float32 has no fraction left)."""
     require_gl()
-    from matc.runtime.gl_engine import evaluate_gl
+    from matc.engines.gl_compute import evaluate_gl
     from matc.ir.fragments import Noise, NoiseType, Output, View
-    from matc.runtime.noise import noise_value
+    from matc.engines.noise import noise_value
     rng = np.random.default_rng(kind)
     n = 20000
     pts3 = np.concatenate([rng.uniform(-300, 300, (n, 3)), rng.uniform(-1e8, 1e8, (n // 4, 3)),

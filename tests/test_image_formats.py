@@ -13,8 +13,8 @@ from click.testing import CliRunner
 from matc.cli import cli
 from matc.diagnostics import MatcError
 from matc.frontend.loader import load_source
-from matc.runtime.bake import BakeSettings, bake_array, bake_to_file
-from matc.runtime.image_files import choose_encoding, file_kind
+from matc.engines.bands import BakeSettings, bake_array, bake_to_file
+from matc.imageio.files import choose_encoding, file_kind
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MARBLE = os.path.join(ROOT, "stdlib_materials", "marble.mat")

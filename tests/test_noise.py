@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from matc.runtime import noise
+from matc.engines import noise
 DTYPES = (np.float32, np.float64)
 RANGES = {0: (0.0, 1.0), 1: (-1.0, 1.0), 2: (0.0, 1.0), 3: (-1.0, 1.0)}
 HUGE = (1e7, 1e7 + 0.5, 2.0 ** 24, 2.0 ** 24 + 3, 1e10, -1e10, 3e9, 1e30, -1e30, 3.4e38, -3.4e38)

@@ -18,8 +18,8 @@ import matc
 from matc import api
 from matc.backends.packages import package_bytes, package_problems, write_package
 from matc.diagnostics import MatcError
-from matc.runtime.bake import BakeSettings
-from matc.runtime.texture_set import TextureSet, WrittenMap
+from matc.engines.bands import BakeSettings
+from matc.run.texture_set import TextureSet, WrittenMap
 
 ROOT = Path(__file__).resolve().parent.parent
 VALIDATE_JS = ROOT / "tests" / "packages_support" / "gltf_validate.js"

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from cli_support import matc
 
-from matc.runtime import preview as pv
+from matc.run import preview as pv
 from matc.compiler import compile_paths
 from matc.ir.context import BakeContext, Environment, LightSource
 from matc.diagnostics import MatcError

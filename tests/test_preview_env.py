@@ -15,12 +15,12 @@ from test_preview import material
 
 from matc.compiler import compile_paths
 from matc.diagnostics import MatcError
-from matc.runtime import preview as pv
-from matc.runtime import studio
+from matc.run import preview as pv
+from matc.run import studio
 from matc.ir.context import STUDIO_ENVIRONMENT, BakeContext, Environment, parse_environment
-from matc.runtime.envmap import irradiance_coefficients, texel_directions
-from matc.runtime.evaluate import evaluate, load_image
-from matc.runtime.tonemap import DisplayTransform
+from matc.imageio.envmap import irradiance_coefficients, texel_directions
+from matc.engines.evaluate import evaluate, load_image
+from matc.imageio.tonemap import DisplayTransform
 
 ROOT = Path(__file__).resolve().parent.parent
 STDLIB = ROOT / "stdlib_materials"
@@ -328,8 +328,8 @@ def test_pictures_do_not_depend_on_numpys_simd_loops(tmp_path):
     if not found:
         pytest.skip("numpy dispatches to no CPU-specific loops here")
     script = ("import hashlib, numpy as np\n"
-              "from matc.runtime import preview as pv\n"
-              "from matc.runtime.evaluate import environment_along, srgb_to_linear\n"
+              "from matc.run import preview as pv\n"
+              "from matc.engines.evaluate import environment_along, srgb_to_linear\n"
               "d = np.random.default_rng(5).normal(size=(200000, 3))\n"
               "d /= np.linalg.norm(d, axis=1, keepdims=True)\n"
               "env = environment_along(pv.preview_context(), d, np.float32)\n"

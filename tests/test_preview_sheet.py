@@ -12,7 +12,7 @@ from cli_support import matc
 
 from matc.compiler import compile_paths
 from matc.diagnostics import MatcError
-from matc.runtime import preview as pv
+from matc.run import preview as pv
 
 ROOT = Path(__file__).resolve().parent.parent
 STDLIB = ROOT / "stdlib_materials"

@@ -30,7 +30,7 @@ from matc.ir.fragments import (Alternative, Animation, Blender, BlendType, Clamp
                                RampType, Texture)
 from matc.passes.ranges import UNBOUNDED, Interval, Range, range_of, value_ranges
 from matc.ir.context import BakeContext, Environment, LightSource
-from matc.runtime.evaluate import Image, evaluate
+from matc.engines.evaluate import Image, evaluate
 
 EXAMPLES = int(os.environ.get("MATC_RANGE_EXAMPLES", "150"))
 SETTINGS = settings(max_examples=EXAMPLES, deadline=None,

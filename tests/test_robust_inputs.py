@@ -233,7 +233,7 @@ def test_scene_and_bitmap_files_must_be_regular(tmp_path):
     r = matc("lint", "--scene", fifo, src)
     assert r.returncode == 2 and b"[E702]" in r.stdout and b"FIFO" in r.stdout
     from matc.diagnostics import MatcError
-    from matc.runtime.evaluate import load_image
+    from matc.engines.evaluate import load_image
     with pytest.raises(MatcError) as e:
         load_image(str(fifo))
     assert "not a regular file" in str(e.value)

@@ -30,9 +30,9 @@ from matc import limits
 from matc.backends.glsl import emit_glsl
 from matc.backends.wire import EncodeError, encode_material
 from matc.cli import cli
-from matc.runtime.bake import sample_mean
+from matc.engines.bands import sample_mean
 from matc.ir.context import BakeContext
-from matc.runtime.evaluate import evaluate
+from matc.engines.evaluate import evaluate
 from matc.ir.fragments import (Blender, BlendType, Clamp, Color, Geometry, Material, Matrix, Output, Program,
                      Ramp, RampChannel, RampPoint, RampType)
 from matc.passes import run_pipeline, validate
@@ -71,7 +71,7 @@ def _same_at_o0_and_optimised(frags, values=SURFACE_VALUES, glsl=False):
     optimised = evaluate(opt, points=pts, context=ctx, dtype=np.float32)
     np.testing.assert_array_equal(f32_bits(at_o0), f32_bits(optimised))
     if glsl:
-        from matc.runtime.gl_engine import evaluate_gl
+        from matc.engines.gl_compute import evaluate_gl
         np.testing.assert_array_equal(f32_bits(evaluate_gl(m, points=pts, context=ctx)),
                                       f32_bits(evaluate_gl(opt, points=pts, context=ctx)))
     return optimised
@@ -188,7 +188,7 @@ def _division(a_const=None, b_const=None):
 
 
 def _gl_equals_evaluator(m, pts):
-    from matc.runtime.gl_engine import evaluate_gl
+    from matc.engines.gl_compute import evaluate_gl
     ref = evaluate(m, points=pts, dtype=np.float32)
     got = evaluate_gl(m, points=pts)
     bad = np.argwhere(f32_bits(got) != f32_bits(ref))
@@ -279,7 +279,7 @@ def test_ramps_with_an_infinite_start_are_defined_for_api_callers():
 @pytest.mark.gl
 def test_ramps_with_non_finite_values_on_gl(rtype):
     require_gl()
-    from matc.runtime.gl_engine import evaluate_gl
+    from matc.engines.gl_compute import evaluate_gl
     for points, x, want in RAMP_CASES:
         want = want[_BY_TYPE[rtype]] if isinstance(want, tuple) else want
         m = Material("m", {1: Geometry("k", "k", "k"), 2: _ramp(points, rtype), 9: Output("color", 2)})
@@ -411,7 +411,7 @@ _BOUNDED = """
 import resource, sys
 resource.setrlimit(resource.RLIMIT_AS, ({limit}, {limit}))
 from matc.compiler import compile_paths
-from matc.runtime.bake import BakeSettings, bake_to_file
+from matc.engines.bands import BakeSettings, bake_to_file
 m = compile_paths([sys.argv[1]]).program.materials[0]
 class Enough(Exception):
     pass
@@ -442,7 +442,7 @@ def test_largest_accepted_bakes_start_in_bounded_memory(mat_file, tmp_path):
 
 def test_sample_offsets_refuses_what_isqrt_cannot_take():
     from matc.diagnostics import MatcError
-    from matc.runtime.evaluate import sample_offsets
+    from matc.engines.evaluate import sample_offsets
     for n in (-4, 0, 2, limits.MAX_SAMPLES + 1, 10 ** 12, 33 * 33):
         with pytest.raises(MatcError) as e:
             sample_offsets(n)

@@ -1,5 +1,5 @@
 """--samples auto: the sample count chosen by measuring the aliasing error
-against a denser reference on probe pixels (matc.runtime.sampling)."""
+against a denser reference on probe pixels (matc.run.sampling)."""
 from __future__ import annotations
 
 import json
@@ -9,7 +9,7 @@ import OpenImageIO as oiio
 import pytest
 
 from cli_support import matc
-from matc.runtime import sampling
+from matc.run import sampling
 
 # A checker of 2 x 2 texels repeated 8 times: 16 squares a side.  Baked at 8
 # pixels, every pixel holds 2 x 2 squares, so its true value is the mean; one

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from matc.backends.glsl.record import Recorder
 from matc.ir.fragments import FragmentType
-from matc.runtime.evaluate import _Evaluator
+from matc.engines.evaluate import _Evaluator
 from matc.semantics.table import MEANINGS
 from matc.semantics.xp import ScalarMath
 

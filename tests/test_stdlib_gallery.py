@@ -16,9 +16,9 @@ import pytest
 import matc
 from matc.compiler import compile_paths
 from matc.ir import fragments as ir
-from matc.runtime.bake import BakeSettings
-from matc.runtime.default_bitmaps import bitmap_nodes, default_bitmaps
-from matc.runtime.seam import seam
+from matc.engines.bands import BakeSettings
+from matc.run.default_bitmaps import bitmap_nodes, default_bitmaps
+from matc.run.seam import seam
 
 ROOT = Path(__file__).resolve().parent.parent
 STDLIB = ROOT / "stdlib_materials"
@@ -165,7 +165,7 @@ def test_a_bitmaps_folder_beside_any_material_is_read(tmp_path):
 
 def test_bitmap_option_and_scene_win_over_a_shipped_bitmap(tmp_path):
     other = tmp_path / "grey.png"
-    from matc.runtime.preview import write_image
+    from matc.run.preview import write_image
     write_image(np.full((2, 2, 3), 0.5), str(other))
     res = matc.bake_texture(str(STDLIB / "checker.mat"), settings=SMALL,
                             context=matc.ContextOptions(bitmaps=[f"4={other}"]))

@@ -7,7 +7,7 @@ import json
 import OpenImageIO as oiio
 
 from cli_support import ROOT, matc
-from matc.runtime.seam import seam
+from matc.run.seam import seam
 
 TERRAIN = ROOT / "stdlib_materials" / "terrain.mat"
 WOOD = ROOT / "stdlib_materials" / "wood.mat"

@@ -1,6 +1,6 @@
 """Tileable bakes (matc bake --tileable): the tiling analysis
 (matc.passes.tiling), periodic noise (matc.semantics.noise.Tiling realised
-by matc.runtime.noise) and the seam of the baked textures."""
+by matc.engines.noise) and the seam of the baked textures."""
 from __future__ import annotations
 
 import json
@@ -14,11 +14,11 @@ import pytest
 from matc import api
 from matc.compiler import compile_paths
 from matc.passes.tiling import Affine, analyse_tiling, shape_kind
-from matc.runtime import noise
-from matc.runtime.bake import BakeSettings
+from matc.engines import noise
+from matc.engines.bands import BakeSettings
 from matc.ir.context import BakeContext, LightSource
-from matc.runtime.evaluate import output_root
-from matc.runtime.seam import seam
+from matc.engines.evaluate import output_root
+from matc.run.seam import seam
 from matc.semantics.noise import UNTILED, Tiling, in_range
 from matc.system.inputs import Source
 
@@ -262,7 +262,7 @@ def test_a_seam_along_a_whole_edge_shows_per_line_between_hard_edges():
 
 
 def test_the_seam_of_bands_is_the_seam_of_the_whole():
-    from matc.runtime.seam import SeamMeter
+    from matc.run.seam import SeamMeter
     img = np.random.default_rng(3).uniform(size=(23, 17, 3))
     meter = SeamMeter()
     for y in range(0, 23, 5):

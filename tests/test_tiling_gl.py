@@ -1,5 +1,5 @@
 """Tiled noise on a GL driver: the GLSL library's periodic lattice walks
-against matc.runtime.noise, bit for bit, and a tileable bake by the gl engine
+against matc.engines.noise, bit for bit, and a tileable bake by the gl engine
 against the numpy engine.  Skips cleanly without a GL 4.3 context."""
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ import pytest
 from glsl_support import require_gl
 from matc import api
 from matc.ir.fragments import Material, Noise, NoiseType, Output, View
-from matc.runtime.bake import BakeSettings
+from matc.engines.bands import BakeSettings
 from matc.ir.context import BakeContext
-from matc.runtime.evaluate import evaluate
+from matc.engines.evaluate import evaluate
 from matc.semantics.noise import Tiling
 
 STDLIB = Path(__file__).resolve().parent.parent / "stdlib_materials"
@@ -25,7 +25,7 @@ pytestmark = pytest.mark.gl
                                     Tiling((1, 1, 1), (0.7, 1.3, 2.0))], ids=["periods", "scaled", "period-1"])
 def test_tiled_noise_on_gl_is_the_numpy_noise(kind, tiling):
     require_gl()
-    from matc.runtime.gl_engine import evaluate_gl
+    from matc.engines.gl_compute import evaluate_gl
     rng = np.random.default_rng(kind)
     n = 20000
     pts3 = np.concatenate([rng.uniform(-300, 300, (n, 3)), rng.uniform(-1e8, 1e8, (n // 4, 3)),

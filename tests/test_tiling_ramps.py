@@ -14,7 +14,7 @@ from matc.compiler import compile_paths
 from matc.frontend.loader import load_source
 from matc.passes.tiling import Affine, analyse_tiling
 from matc.ir.context import BakeContext
-from matc.runtime.evaluate import evaluate, output_root
+from matc.engines.evaluate import evaluate, output_root
 
 STDLIB = Path(__file__).resolve().parent.parent / "stdlib_materials"
 UV = 'geometry("map_u", "map_v", "")'

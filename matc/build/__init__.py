@@ -9,7 +9,7 @@ The stages, each a module:
 - ``local``: remake stale targets on this machine's cores;
 - ``distributed``: the same on a Dask cluster, large bakes split into row bands.
 
-A target runs through matc.runtime.render.bake_texture, the same code path as
+A target runs through matc.run.runs.bake_texture, the same code path as
 ``matc bake``, so a built file is byte for byte what ``matc bake`` writes.
 """
 

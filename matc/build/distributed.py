@@ -47,7 +47,7 @@ _started: dict = {}             # on a worker: the engines started for recent jo
 
 def _start(job, engine: str, key: str):
     """The engine for ``job`` on this worker, started once per job."""
-    from matc.runtime.bake import start_engine
+    from matc.engines.bands import start_engine
     eng = _started.get(key)
     if eng is None:
         while len(_started) >= 2:       # a worker serves a few jobs at a time: keep the newest
@@ -63,7 +63,7 @@ def _the_job(job):
 
 def bake_band(job, engine: str, key: str, rows: tuple) -> tuple:
     """On a worker: (the engine's description, the pixels of ``rows``)."""
-    from matc.runtime.bake import to_channels
+    from matc.engines.bands import to_channels
     eng = _start(job, engine, key)
     return eng.description, to_channels(eng.band(rows), job.settings)
 
@@ -72,7 +72,7 @@ def bake_band(job, engine: str, key: str, rows: tuple) -> tuple:
 class _Target:
     target: Target
     made: Made | None = None        # set when it failed before any band ran
-    job: object = None              # matc.runtime.render.BakeJob
+    job: object = None              # matc.run.runs.BakeJob
     job_ref: object = None          # the job, scattered to the cluster
     engine: str = ""
     key: str = ""
@@ -84,8 +84,8 @@ class _Target:
 def _prepare(t: Target, root: str, client) -> _Target:
     """Compile ``t`` here and send its job to the cluster (or say why it cannot bake)."""
     from matc.report import format_text
-    from matc.runtime.bake import band_rows, resolve_engine
-    from matc.runtime.render import prepare_bake
+    from matc.engines.bands import band_rows, resolve_engine
+    from matc.run.runs import prepare_bake
     st = _Target(t)
     try:
         known = {p: file_hash(in_root(root, p)) for p in t.files()}
@@ -259,7 +259,7 @@ def _run(targets, root, cluster: _Cluster, window: int, on_made) -> None:
 def _write(st: _Target, inflight: deque, top_up, root: str, cluster: _Cluster) -> Made:
     """Write ``st``'s file from its bands at the head of ``inflight``."""
     from matc.report import format_text
-    from matc.runtime.bake import bake_to_file
+    from matc.engines.bands import bake_to_file
 
     def bands():
         for _ in st.bands:

@@ -1,4 +1,4 @@
-"""Make targets: one target is one ``matc bake`` (matc.runtime.render.bake_texture),
+"""Make targets: one target is one ``matc bake`` (matc.run.runs.bake_texture),
 run in a pool of processes on this machine, or on a Dask cluster
 (matc.build.distributed).  A failing target never stops the others."""
 from __future__ import annotations
@@ -36,9 +36,9 @@ def _relative(root: str, path: str) -> str:
 
 def bake_request(target: Target, root: str):
     """matc.api.bake_texture's arguments for ``target``, paths made absolute."""
-    from matc.runtime.bake import BakeSettings
-    from matc.runtime.image_files import pixel_type_for
-    from matc.runtime.render import ContextOptions
+    from matc.engines.bands import BakeSettings
+    from matc.imageio.files import pixel_type_for
+    from matc.run.runs import ContextOptions
     o = dict(target.options)
     settings = BakeSettings(output=target.map, side=o.get("side", "front"), width=target.width,
                             height=target.height, samples=o.get("samples", "auto"),
@@ -135,7 +135,7 @@ def _worker_start() -> None:
     """In each worker: SIGINT is the parent's to handle (it stops the build);
     SIGTERM, the parent's way to stop a worker, still cleans up a file being written.
     The build already runs a target per core: a target's bake starts no band
-    workers of its own (matc.runtime.workers), which would put cores x cores
+    workers of its own (matc.engines.workers), which would put cores x cores
     processes on the cores."""
     import signal
     os.environ["MATC_BAKE_PROCESSES"] = "1"

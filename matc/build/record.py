@@ -51,7 +51,7 @@ def settings_key(target: Target) -> str:
 
 def bake_command(target: Target) -> str:
     """The ``matc bake`` command that writes the same file (for people)."""
-    from matc.runtime.image_files import pixel_type_for
+    from matc.imageio.files import pixel_type_for
     o = dict(target.options)
     parts = ["matc", "bake", target.source, "-o", target.out, "--label", target.map,
              "--size", f"{target.width}x{target.height}"]

@@ -8,7 +8,7 @@ import sys
 import click
 
 from matc import api
-from matc.runtime import engines as _engines
+from matc.engines import registry as _engines
 from matc.diagnostics import Severity
 from matc.display import display
 from matc.limits import MAX_SAMPLES
@@ -124,7 +124,7 @@ def command(file, out, materials, label, maps, normal_strength, normal_conventio
     Exit status: 0 baked, 1 the material has errors or reads what the context
     lacks, 2 usage or I/O trouble.  No partial file is ever left behind.
     """
-    from matc.runtime.bake import BakeSettings
+    from matc.engines.bands import BakeSettings
     width, height = size
     label_given = click.get_current_context().get_parameter_source("label") != click.core.ParameterSource.DEFAULT
     packages = [(option, path) for option, path in (("--gltf", gltf), ("--mtlx", mtlx)) if path is not None]
@@ -144,7 +144,7 @@ def command(file, out, materials, label, maps, normal_strength, normal_conventio
     bar = _Progress(not quiet and sys.stderr.isatty(), f"{width}x{height}")
     try:
         if maps or packages:
-            from matc.runtime.maps import MapOptions
+            from matc.run.maps import MapOptions
             mopts = MapOptions(normal_strength=normal_strength, normal_convention=normal_convention,
                                height_range=height_range)
             res = api.bake_set(file, out, maps=maps, materials=materials or None, settings=settings,

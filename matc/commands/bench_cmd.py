@@ -107,7 +107,7 @@ def command(file, material, label, side, sizes, samples_, precisions, repeat, me
     show(res.diagnostics, color)
     if res.bench is None:
         raise SystemExit(res.exit_status())
-    from matc.runtime.benchmark import format_table, to_json
+    from matc.run.benchmark import format_table, to_json
     name = None if file == "-" else file
     if fmt == "json":
         from matc.display import json_safe

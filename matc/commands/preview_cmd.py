@@ -8,7 +8,7 @@ import click
 
 from matc import api
 from matc.limits import MAX_PREVIEW_FRAMES, MAX_PREVIEW_SIZE, MAX_SAMPLES, MAX_SHEET_WIDTH
-from matc.runtime.tonemap import DEFAULT_CONFIG, DEFAULT_DISPLAY, DEFAULT_VIEW, DisplayTransform
+from matc.imageio.tonemap import DEFAULT_CONFIG, DEFAULT_DISPLAY, DEFAULT_VIEW, DisplayTransform
 from matc.commands.common import show
 from matc.commands.options import (FINITE, INPUT_KINDS, LABEL_RENAMES, SIZE, RenamedOptions, color_option,
                                    context_options, input_kind)
@@ -81,7 +81,7 @@ def command(files, out, sheet, columns, material, label, size, samples, precisio
     Exit status: 0 written, 1 the material has errors or reads what the
     context lacks, 2 usage or I/O trouble.  No partial file is left behind.
     """
-    from matc.runtime.preview import PreviewSettings, TimeRange
+    from matc.run.preview import PreviewSettings, TimeRange
     usage = _usage(files, out, sheet, animate, columns)
     if usage:
         raise click.UsageError(usage)

@@ -44,7 +44,7 @@ POINT_LAYERS = {"u": "scalar", "v": "scalar", "x": "scalar", "y": "scalar", "z":
 
 DEFAULT_LAYERS: dict[str, LayerSource] = {"map_u": "u", "map_v": "v", "vertex": "position"}
 
-#: The studio environment matc ships (matc.runtime.studio draws it): ``--environment studio``.
+#: The studio environment matc ships (matc.run.studio draws it): ``--environment studio``.
 STUDIO_ENVIRONMENT = Path(__file__).resolve().parent.parent / "data" / "environments" / "studio.exr"
 
 

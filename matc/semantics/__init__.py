@@ -8,7 +8,7 @@ Three namespaces realise it:
 
 * Python floats, :data:`matc.semantics.xp.SCALAR`: the constant folder
   (matc.passes.fold) and the lowering of constant expressions;
-* numpy arrays of one dtype, ``matc.runtime.evaluate``: the evaluator, which
+* numpy arrays of one dtype, ``matc.engines.evaluate``: the evaluator, which
   adds the scene (points, lights, environment, bitmaps) to the namespace;
 * a recorder, ``matc.backends.glsl.record``: it builds a graph of the
   operations and prints it as GLSL, so a float32 GPU performs the float32

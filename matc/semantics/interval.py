@@ -636,7 +636,7 @@ class IntervalMath:
 
     def noise(self, base: str, x, y, z, period: tuple = ()) -> Value:
         """Perlin in [-1, 1] and point in [0, 1] (both clamped there by
-        matc.runtime.noise, tiled or not: ``period`` changes no bound); NaN
+        matc.engines.noise, tiled or not: ``period`` changes no bound); NaN
         where a coordinate is not finite."""
         ivs = [wrap(c).iv for c in (x, y, z)]
         nan = any(iv.may_nan or _has_inf(iv) for iv in ivs)

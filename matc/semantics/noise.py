@@ -1,7 +1,7 @@
 """The noise fragment: Perlin or point noise of the mapping input, as grey.
 
 ``xp.noise(base, x, y, z, period)`` is the lattice walk (numpy:
-matc.runtime.noise; GLSL: backends/glsl/lib/noise.glsl, both over
+matc.engines.noise; GLSL: backends/glsl/lib/noise.glsl, both over
 :mod:`noise_tables`); NaN where a coordinate is not finite.  This module maps
 it to the type's range: ZERO_TO_ONE of Perlin is ``0.5 * s + 0.5``, which
 stays in [0, 1] in every precision because s is in [-1, 1] and both

@@ -1,6 +1,6 @@
 """The noise tables: Ken Perlin's permutation and gradients and point noise's
 salts, as plain Python data (no numpy), so that the numpy noise of the
-evaluator (matc.runtime.noise) and the GLSL library the back-end emits
+evaluator (matc.engines.noise) and the GLSL library the back-end emits
 (matc.backends.glsl) import the one definition."""
 from __future__ import annotations
 

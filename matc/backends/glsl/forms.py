@@ -174,7 +174,7 @@ def _fragment_main(version, members, functions, output):
 
 def _points_main(members, functions):
     """Compute shader over a buffer of surfaces: the evaluator's contract (values
-    at given points), used by matc.runtime.gl_engine and usable by any engine."""
+    at given points), used by matc.engines.gl_compute and usable by any engine."""
     floats = [(n, 3 if t == "vec3" else 1) for n, t, _ in members]
     stride = sum(k for _, k in floats)
     reads, off = [], 0

@@ -42,7 +42,7 @@ def declare_uniform(needs: "Needs", name: str, gtype: str, meaning: str, value=N
     """Declare a uniform once.  ``value``: its value under the context the code
     is emitted for (a Python number, triple, or list of them for an array),
     written as the initialiser and kept in the interface, where an engine (and
-    matc.runtime.gl_engine) reads what to set."""
+    matc.engines.gl_compute) reads what to set."""
     if name not in needs.uniforms:
         decl = f"uniform {gtype} {name}" + (f"[{array}]" if array else "")
         if value is not None:
@@ -95,5 +95,5 @@ def environment_uniforms(needs: "Needs", context, image: bool):
                         "row 0 (the top, +z) at texel row 0; any filter and wrap (texels are fetched)")
     declare_uniform(needs, "matc_env_irradiance", "vec3", "image environment: the coefficients of its irradiance "
                     "(the ambient light it gives) on 1, x, y, z, xy, yz, xz, 3z^2 - 1, x^2 - y^2 of the normal "
-                    "(spherical harmonics of orders 0 to 2; matc.runtime.envmap computes them)",
+                    "(spherical harmonics of orders 0 to 2; matc.imageio.envmap computes them)",
                     [(0.0, 0.0, 0.0)] * 9, array=9)

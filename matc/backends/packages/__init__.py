@@ -1,7 +1,7 @@
 """Packages of a baked texture set that engines and DCC tools open as they
 are: a glTF 2.0 asset (:mod:`.gltf`) and a MaterialX document (:mod:`.mtlx`).
 
-Each writer is a pure function of a :class:`~matc.runtime.texture_set.TextureSet`
+Each writer is a pure function of a :class:`~matc.run.texture_set.TextureSet`
 and the package's own path (image references are relative to it) that
 returns the package's bytes; :func:`write_package` writes them atomically.
 What a package needs of the set, and what it cannot take, is checked twice
@@ -29,7 +29,7 @@ WHERE_DISPLACED = {"gltf": ("normal",), "mtlx": ("normal", "height")}
 #: glTF 2.0's core image formats (KTX2 needs an extension).
 GLTF_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 
-#: What a written map's metadata says about it (matc.runtime.texture_set.WrittenMap.metadata).
+#: What a written map's metadata says about it (matc.run.texture_set.WrittenMap.metadata).
 NORMAL_CONVENTION = "matc:normal_convention"      # "opengl" (+Y) or "directx" (-Y)
 TILEABLE = "matc:tileable"                        # true when opposite edges meet
 HEIGHT_RANGE = "matc:height_range"                # "normalized" (from [min, max] to [0, 1]) or "absolute"
@@ -45,7 +45,7 @@ def _said_tileable(m) -> bool:
 def tileable(texture_set) -> bool:
     """Whether every map of the set tiles: its metadata says so (the tiling
     analysis showed it), or, where the analysis could not, the seam the bake
-    measured meets (matc.runtime.seam: no pixel and no line across the wraps
+    measured meets (matc.run.seam: no pixel and no line across the wraps
     steps more than inside).  The one place both packages' samplers come from."""
     return bool(texture_set.maps) and all(_said_tileable(m) or (m.seam is not None and m.seam.meets)
                                           for m in texture_set.maps)
@@ -193,7 +193,7 @@ def check_packages(packages, maps: Mapping[str, str], metadata: Mapping[str, Map
     """package_problems for each (option, path) of ``packages``, after
     atomic.guard_outputs of them all with the maps (two packages that are
     one file, a package over a map or an input).  A caller with several
-    sets guards every set's outputs at once first (matc.runtime.render_set)."""
+    sets guards every set's outputs at once first (matc.run.set_run)."""
     from matc.system.atomic import guard_outputs
     for option, path in packages:
         package_kind(option, path)

@@ -1,12 +1,12 @@
 """Which bake engines this matc has, without importing any of them (numpy
 included), so that ``matc bake --help`` and its errors can list them.
 
-* ``numpy``: the reference evaluator (matc.runtime.evaluate), always present.
-* a plug-in: a module ``matc/runtime/engine_<name>.py`` that defines ``installed()``
+* ``numpy``: the reference evaluator (matc.engines.evaluate), always present.
+* a plug-in: a module ``matc/engines/plugins/<name>.py`` that defines ``installed()``
   (are its requirements importable? cheap, silent) and ``register(engines)``
-  (put the engine function into matc.runtime.bake.ENGINES); ``gl`` is one.
+  (put the engine function into matc.engines.bands.ENGINES); ``gl`` is one.
 * ``auto``: not an engine but a rule, the first of AUTO_ORDER that is
-  installed and can bake the settings here (matc.runtime.bake.resolve_engine).
+  installed and can bake the settings here (matc.engines.bands.resolve_engine).
 """
 from __future__ import annotations
 
@@ -20,13 +20,10 @@ REFERENCE = "numpy"
 #: compute form on a GL driver; numpy everywhere).
 AUTO_ORDER = ("gl", REFERENCE)
 
-_PREFIX = "engine_"
-
-
 def plugin_names() -> list[str]:
     """The engine modules in the matc package, installed or not (not imported)."""
-    from matc.runtime import __path__ as pkg_path
-    return sorted(m.name[len(_PREFIX):] for m in pkgutil.iter_modules(pkg_path) if m.name.startswith(_PREFIX))
+    from matc.engines.plugins import __path__ as pkg_path
+    return sorted(m.name for m in pkgutil.iter_modules(pkg_path))
 
 
 def plugin(name: str):
@@ -34,7 +31,7 @@ def plugin(name: str):
     if name not in plugin_names():
         return None
     try:
-        return importlib.import_module(f"matc.runtime.{_PREFIX}{name}")
+        return importlib.import_module(f"matc.engines.plugins.{name}")
     except ImportError:
         return None
 

@@ -22,7 +22,7 @@ class WrittenMap:
     height: int
     channels: tuple                 # ("R", "G", "B") or ("Y",)
     metadata: Mapping = field(default_factory=dict)   # what the file records (height's original range...)
-    #: matc.runtime.seam.Seam of the pixels, measured where --tileable's
+    #: matc.run.seam.Seam of the pixels, measured where --tileable's
     #: analysis could not show that the map tiles (its metadata says false)
     seam: Optional[object] = None
 

@@ -3,7 +3,7 @@
 numpy lets go of the GIL only inside each operation, which on a cache-sized
 band lasts microseconds (see bake._threads): threads do not make the
 evaluator faster, processes do.  A worker is a fresh interpreter running
-matc.runtime.band_worker, started with subprocess rather than
+matc.engines.band_worker, started with subprocess rather than
 multiprocessing: multiprocessing's spawn and forkserver methods run the
 caller's ``__main__`` again in every worker (a script that calls
 ``matc.bake`` without an ``if __name__ == "__main__"`` guard would start
@@ -149,7 +149,7 @@ _MALLOC = {"MALLOC_MMAP_THRESHOLD_": str(32 << 20), "MALLOC_TRIM_THRESHOLD_": st
 #: there must not be imported), this matc's directory on it.
 _BOOT = ("import sys; sys.path[:] = [p for p in sys.path if p not in ('', '.')]; "
          "sys.argv[1] in sys.path or sys.path.insert(0, sys.argv[1]); "
-         "from matc.runtime.band_worker import main; raise SystemExit(main())")
+         "from matc.engines.band_worker import main; raise SystemExit(main())")
 
 
 class _Worker:

@@ -1,6 +1,6 @@
 """The speed/accuracy trade of baking one material, measured (``matc bench``).
 
-For each size, the material is baked (in memory, through ``matc.runtime.bake``'s
+For each size, the material is baked (in memory, through ``matc.engines.bands``'s
 banded ``bake_array``, so exactly what ``matc bake`` computes, minus the
 file) at every combination of precision (float32, float64), samples per
 pixel (1, 4, 16) and, when the output reads an alternative, path A and B.
@@ -35,10 +35,10 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from matc.runtime.bake import BakeSettings, bake_array, check_settings
+from matc.engines.bands import BakeSettings, bake_array, check_settings
 from matc.ir.context import BakeContext
 from matc.diagnostics import MatcError, diag
-from matc.runtime.evaluate import needed, output_root
+from matc.engines.evaluate import needed, output_root
 from matc.ir.fragments import Alternative, Material
 
 PRECISIONS = ("float32", "float64")
@@ -86,7 +86,7 @@ class Recommendation:
     width: int
     height: int
     target: str                 # the output's encoding: "8-bit", "16-bit", "half"
-    sampling: object            # matc.runtime.sampling.SamplingChoice (float32)
+    sampling: object            # matc.run.sampling.SamplingChoice (float32)
     precision: str
     precision_steps: float      # float32 against float64 at those samples, in output steps
     engine: str
@@ -113,8 +113,8 @@ def recommend(material: Material, context: BakeContext, *, output: str, side: st
               kind: str = "png", bits: Optional[int] = None) -> Recommendation:
     """What a bake to a ``kind`` file at ``width`` x ``height`` should use (see
     Recommendation)."""
-    from matc.runtime import sampling
-    from matc.runtime.bake import resolve_engine
+    from matc.run import sampling
+    from matc.engines.bands import resolve_engine
     st = BakeSettings(output=output, side=side, width=width, height=height, precision="float32")
     check_settings(st)
     enc = sampling.encoding_for(kind, bits, role=st.role)

@@ -46,11 +46,11 @@ class ContextOptions:
 class Baked(Outcome):
     diagnostics: list = field(default_factory=list)
     material: Optional[str] = None      # the material baked
-    result: Optional[object] = None     # matc.runtime.bake.BakeResult, when written to a file
+    result: Optional[object] = None     # matc.engines.bands.BakeResult, when written to a file
     pixels: Optional[object] = None     # (height, width, channels) array, when baked to memory
     imports: tuple = ()                 # real paths of the files the source's imports read
     shipped_bitmaps: tuple = ()         # the bitmaps/ files beside the source that the bake reads
-    sampling: Optional[object] = None   # matc.runtime.sampling.SamplingChoice, for --samples auto
+    sampling: Optional[object] = None   # matc.run.sampling.SamplingChoice, for --samples auto
 
 
 @dataclass
@@ -64,7 +64,7 @@ class Previewed(Outcome):
 class Benched(Outcome):
     diagnostics: list = field(default_factory=list)
     material: Optional[str] = None
-    bench: Optional[object] = None      # matc.runtime.benchmark.Bench
+    bench: Optional[object] = None      # matc.run.benchmark.Bench
 
 
 # --------------------------------------------------------------------------- one material and its context
@@ -159,7 +159,7 @@ def vml_bitmaps(source, input_format: Optional[str]) -> dict:
     name = _shown(source)
     if input_format is None and sniff(name, data) != "vml":
         return {}
-    from matc.runtime.evaluate import Image
+    from matc.engines.evaluate import Image
     from matc.readers.vml import load_vml_scene
     out = {}
     for node, bm in sorted(load_vml_scene(data, name).bitmaps.items()):
@@ -176,9 +176,9 @@ def vml_bitmaps(source, input_format: Optional[str]) -> dict:
 def source_bitmaps(source, input_format: Optional[str], materials) -> dict:
     """The bitmaps that come with ``source`` for ``materials``: a VML input's
     own bitmap nodes, over the files in the ``bitmaps/`` folder beside the
-    source (matc.runtime.default_bitmaps); a scene and ``--bitmap`` sit above
+    source (matc.run.default_bitmaps); a scene and ``--bitmap`` sit above
     both."""
-    from matc.runtime.default_bitmaps import bitmap_nodes, default_bitmaps
+    from matc.run.default_bitmaps import bitmap_nodes, default_bitmaps
     return {**default_bitmaps(source, bitmap_nodes(materials)), **vml_bitmaps(source, input_format)}
 
 
@@ -202,10 +202,10 @@ def _guard(out: Optional[str], source, options: ContextOptions) -> None:
 
 @dataclass(frozen=True)
 class BakeJob:
-    """A bake ready to run: everything matc.runtime.bake needs (picklable, so a
+    """A bake ready to run: everything matc.engines.bands needs (picklable, so a
     cluster's workers can take it)."""
     material: object                    # matc.ir.fragments.Material
-    settings: object                    # matc.runtime.bake.BakeSettings
+    settings: object                    # matc.engines.bands.BakeSettings
     context: object                     # matc.ir.context.BakeContext
     source_sha256: Optional[str]
 
@@ -215,7 +215,7 @@ def tile_context(material, settings, context, diags: list):
     its noise made periodic (matc.passes.tiling); W720 for what cannot tile and
     W721 for what was adjusted go into ``diags``."""
     from matc.passes.tiling import analyse_tiling
-    from matc.runtime.evaluate import output_root
+    from matc.engines.evaluate import output_root
     found = analyse_tiling(material, output_root(material, settings.output, settings.side), settings.side,
                            context)
     diags.extend(found.diagnostics)
@@ -228,7 +228,7 @@ def prepare_bake(source, out: Optional[str] = None, *, settings=None, material: 
     """Everything of :func:`bake_texture` before the pixels: compile, choose the
     material, build and check the context.  The job is None when the result's
     diagnostics say why it cannot bake."""
-    from matc.runtime.bake import BakeSettings
+    from matc.engines.bands import BakeSettings
     settings = settings or BakeSettings()
     options = context or ContextOptions()
     got = Baked()
@@ -251,10 +251,10 @@ def prepare_bake(source, out: Optional[str] = None, *, settings=None, material: 
             guard_outputs([out], list(got.shipped_bitmaps))
         ctx = plane_context(sc, options, shipped, normal, view)
 
-        from matc.runtime.bake import check_settings, encoding_of
-        from matc.runtime.image_files import file_kind
-        from matc.runtime.evaluate import check_context
-        from matc.runtime.sampling import AUTO
+        from matc.engines.bands import check_settings, encoding_of
+        from matc.imageio.files import file_kind
+        from matc.engines.evaluate import check_context
+        from matc.run.sampling import AUTO
         auto = settings.samples == AUTO
         check_settings(dataclasses.replace(settings, samples=1) if auto else settings)
         kind = file_kind(out) if out is not None else None
@@ -277,8 +277,8 @@ def prepare_bake(source, out: Optional[str] = None, *, settings=None, material: 
 
 def choose_samples(material, settings, context, kind: Optional[str]):
     """``settings`` with samples chosen by measurement for a file of ``kind``
-    (matc.runtime.sampling; None: a bake to memory)."""
-    from matc.runtime import sampling
+    (matc.run.sampling; None: a bake to memory)."""
+    from matc.run import sampling
     enc = sampling.encoding_for(kind, settings.bits, role=settings.role, pixel_type=settings.format)
     choice = sampling.choose_samples(material, settings, context, enc)
     return dataclasses.replace(settings, samples=choice.samples, sampling=choice)
@@ -288,7 +288,7 @@ def bake_texture(source, out: Optional[str] = None, *, settings=None, material: 
                  context: Optional[ContextOptions] = None, normal: Optional[str] = None,
                  view: Optional[str] = None, input_format: Optional[str] = None,
                  progress: Optional[Callable[[str, int, int], None]] = None, follow_links: bool = True) -> Baked:
-    """Bake ``source``'s material (matc.runtime.bake.BakeSettings ``settings``) over the
+    """Bake ``source``'s material (matc.engines.bands.BakeSettings ``settings``) over the
     bake plane: to ``out`` (.exr, .png, .tif or .tx, atomically) or, when ``out`` is None,
     to ``Baked.pixels``.  ``normal`` and ``view`` are X,Y,Z specs of the
     plane's normal and the direction to the viewer.  ``progress(material,
@@ -299,7 +299,7 @@ def bake_texture(source, out: Optional[str] = None, *, settings=None, material: 
                             view=view, input_format=input_format)
     if job is None:
         return got
-    from matc.runtime.bake import bake_array, bake_to_file
+    from matc.engines.bands import bake_array, bake_to_file
     try:
         if out is None:
             got.pixels = bake_array(job.material, job.settings, job.context)
@@ -315,9 +315,9 @@ def bake_texture(source, out: Optional[str] = None, *, settings=None, material: 
 def render_preview(source, out: Optional[str] = None, *, settings=None, material: Optional[str] = None,
                    context: Optional[ContextOptions] = None, input_format: Optional[str] = None) -> Previewed:
     """``source``'s material on a lit, cut-away sphere over a checker
-    (matc.runtime.preview.PreviewSettings ``settings``): written to ``out`` (.png or
+    (matc.run.preview.PreviewSettings ``settings``): written to ``out`` (.png or
     .exr) when given; the linear pixels in ``Previewed.pixels`` either way."""
-    from matc.runtime.preview import PreviewSettings, image_kind, preview_to_file, render
+    from matc.run.preview import PreviewSettings, image_kind, preview_to_file, render
     settings = settings or PreviewSettings()
     options = context or ContextOptions()
     got = Previewed()
@@ -361,7 +361,7 @@ def render_sheet(sources, out: str, *, settings=None, context: Optional[ContextO
     """A contact sheet (``out``, a .png) of every material of ``sources`` (files
     or directories of .mat files): one preview tile each, labelled with its
     name.  Nothing is written when any material has errors or cannot render."""
-    from matc.runtime.preview import PreviewSettings, image_kind, render_sheet as draw_sheet
+    from matc.run.preview import PreviewSettings, image_kind, render_sheet as draw_sheet
     settings = settings or PreviewSettings()
     options = context or ContextOptions()
     got = Sheeted()
@@ -393,7 +393,7 @@ def bench(source, *, material: Optional[str] = None, context: Optional[ContextOp
           **grid) -> Benched:
     """Bake ``source``'s material over a grid of settings and compare each
     bake with a float64, 64-sample reference: ``grid`` holds the keywords of
-    matc.runtime.benchmark.run_bench (output, side, sizes, samples, precisions,
+    matc.run.benchmark.run_bench (output, side, sizes, samples, precisions,
     repeat, memory; None keeps its default).  The grid chooses the paths of
     alternatives, so ``context.alternative`` is not used.  ``progress(material,
     text)`` is told what runs next."""
@@ -407,8 +407,8 @@ def bench(source, *, material: Optional[str] = None, context: Optional[ContextOp
             return got
         got.material = mat.name
         ctx = build_context(sc, options, base_bitmaps=source_bitmaps(source, input_format, [mat]))
-        from matc.runtime.benchmark import run_bench
-        from matc.runtime.evaluate import check_context
+        from matc.run.benchmark import run_bench
+        from matc.engines.evaluate import check_context
         missing = check_context(mat, grid.get("output", "color"), grid.get("side", "front"), ctx)
         if missing:
             got.diagnostics.extend(missing)

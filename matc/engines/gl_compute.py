@@ -238,7 +238,7 @@ def _bind_scene(shader, interface, material, context, dtype):
     """Textures and the uniforms the shader's initialisers cannot hold (they
     come from files): bitmaps, the environment image and its irradiance."""
     import moderngl
-    from matc.runtime.evaluate import _Evaluator, _image, load_environment
+    from matc.engines.evaluate import _Evaluator, _image, load_environment
 
     ctx = gl_context()
     # Every uniform's value, set explicitly: initialisers cannot hold NaN, and
@@ -281,7 +281,7 @@ def _bind_scene(shader, interface, material, context, dtype):
 def _records(material, points, context, layout, n):
     """(N, stride) float32 surface records from evaluator-style ``points``."""
     import numpy as np
-    from matc.runtime.evaluate import _Evaluator, _vec
+    from matc.engines.evaluate import _Evaluator, _vec
 
     ev = _Evaluator(material, points, context, np.float32)
     cols = []
@@ -304,7 +304,7 @@ def evaluate_gl(material, output: str = "color", side: str = "front", *, points,
     MatcError as evaluate does (E700 missing layer or bitmap, E701 no such
     output side), GlUnavailable without a GL 4.3 context."""
     from matc.ir.context import BakeContext
-    from matc.runtime.evaluate import check_context, output_root
+    from matc.engines.evaluate import check_context, output_root
 
     context = context or BakeContext()
     output_root(material, output, side)
@@ -556,7 +556,7 @@ class _PointBands:
 
     def __call__(self, rows):
         import numpy as np
-        from matc.runtime.evaluate import plane_points
+        from matc.engines.evaluate import plane_points
 
         s = self.settings
         pts = plane_points(s.width, s.height, context=self.context, samples=s.samples, rows=rows, side=s.side,
@@ -565,7 +565,7 @@ class _PointBands:
         n = rows[1] - rows[0]
         if s.samples == 1:
             return vals.reshape(n, s.width, 3)
-        from matc.runtime.bake import sample_mean
+        from matc.engines.bands import sample_mean
         return sample_mean(vals.reshape(n, s.width, s.samples, 3), 2, np.float32)
 
     def close(self):
@@ -583,7 +583,7 @@ def _start(material, settings, context):
 
 
 def gl_bake_engine(material, settings, context, rows):
-    """matc.runtime.bake's engine contract: the box-filtered colour of pixel rows
+    """matc.engines.bands's engine contract: the box-filtered colour of pixel rows
     ``rows``, through the GLSL of the same material on the same points.  A
     whole bake goes through ``gl_bake_engine.start`` instead (compiled once)."""
     band = _start(material, settings, context)

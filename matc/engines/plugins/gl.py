@@ -1,6 +1,6 @@
 """``matc bake --engine gl`` (and auto's first choice): the plug-in entry that
-matc.runtime.engines finds by name.  Importing it is cheap (no numpy, no moderngl);
-the engine itself is matc.runtime.gl_engine.gl_bake_engine."""
+matc.engines.registry finds by name.  Importing it is cheap (no numpy, no moderngl);
+the engine itself is matc.engines.gl_compute.gl_bake_engine."""
 from __future__ import annotations
 
 import importlib.util
@@ -12,5 +12,5 @@ def installed() -> bool:
 
 
 def register(engines: dict) -> None:
-    from matc.runtime.gl_engine import gl_bake_engine
+    from matc.engines.gl_compute import gl_bake_engine
     engines["gl"] = gl_bake_engine

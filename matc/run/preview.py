@@ -32,7 +32,7 @@ The scene (all of it documented in matc-preview(1)):
 * Lights (unless the context gives others): a key light from the upper left
   front and a weaker light from behind, so that back-lit (back_*) lights
   show on the inside.  The environment (unless the context gives another than
-  the bake's uniform default): the studio image (matc.runtime.studio), whose
+  the bake's uniform default): the studio image (matc.run.studio), whose
   soft boxes sit in the lights' directions, so a mirror's highlight is where
   the diffuse shading is brightest.  An image environment that is not a
   readable, finite, 2:1 lat-long image is E703.
@@ -40,7 +40,7 @@ The scene (all of it documented in matc-preview(1)):
   filtered.  NaN pixels are drawn magenta so that they cannot hide.
 
 PNG and GIF output go through an OpenColorIO display transform
-(matc.runtime.tonemap; ACES 2.0 SDR by default), recorded in the metadata;
+(matc.imageio.tonemap; ACES 2.0 SDR by default), recorded in the metadata;
 EXR is linear half float.  ``settings.animate`` makes a GIF of frames over a
 time range; ``render_sheet`` draws many materials as one labelled contact
 sheet.  Output bytes depend only on the inputs (no time stamps), and files
@@ -59,10 +59,10 @@ import numpy as np
 from matc import __version__
 from matc.system.atomic import atomic_path, write_error
 from matc.ir.context import STUDIO_ENVIRONMENT, BakeContext, Environment, LightSource, normalize
-from matc.runtime.tonemap import DisplayTransform
+from matc.imageio.tonemap import DisplayTransform
 from matc.diagnostics import MatcError, diag
 from matc.display import display
-from matc.runtime.evaluate import evaluate, image_size_problems, needed, output_root, sample_offsets
+from matc.engines.evaluate import evaluate, image_size_problems, needed, output_root, sample_offsets
 from matc.ir.fragments import Animation, Geometry, Material, Transparency
 from matc.limits import MAX_IMAGE_SIDE, MAX_PREVIEW_FRAMES as MAX_FRAMES, MAX_PREVIEW_SIZE, MAX_SHEET_WIDTH
 
@@ -281,7 +281,7 @@ def behind(frag: Transparency, pts: dict, side: str = "front", context: Optional
         sharp = checker(np.where(hits, p[:, 0] + t * d[:, 0], np.nan), np.where(hits, p[:, 1] + t * d[:, 1], np.nan))
         away = ~hits & ~lost
         if context is not None and away.any():
-            from matc.runtime.evaluate import environment_along
+            from matc.engines.evaluate import environment_along
             sharp[away] = environment_along(context, d[away] / np.linalg.norm(d[away], axis=1, keepdims=True))
     if f == 0.0:
         return sharp
@@ -318,7 +318,7 @@ def preview_checks(material: Material, settings: PreviewSettings, context: Optio
 
 def _prepared(material: Material, settings: PreviewSettings, context: Optional[BakeContext]) -> tuple:
     """(the preview's context, front, back, cut open, {side: (material, swapped)}), or MatcError."""
-    from matc.runtime.evaluate import check_context, environment_problems
+    from matc.engines.evaluate import check_context, environment_problems
     settings.check()
     context = preview_context(context)
     has_front, has_back = sides(material, settings.output)
@@ -344,7 +344,7 @@ def render(material: Material, settings: PreviewSettings = PreviewSettings(),
            context: Optional[BakeContext] = None) -> np.ndarray:
     """The preview's linear colour, (height, width, 3) float64; NaN pixels are NAN_COLOR.
     Raises MatcError for what the context lacks (E700/E703) or a missing output (E701)."""
-    from matc.runtime.bake import sample_mean
+    from matc.engines.bands import sample_mean
     context, has_front, has_back, cut, prepared = _prepared(material, settings, context)
     dt = PRECISIONS[settings.precision]
     (size, height), k2 = settings.shape, settings.samples
@@ -375,7 +375,7 @@ def render(material: Material, settings: PreviewSettings = PreviewSettings(),
 def srgb_bytes(linear: np.ndarray) -> np.ndarray:
     """Linear colour -> 8-bit sRGB (IEC 61966-2-1), clipped to [0, 1]: the
     encoding of texture data (the gallery's bitmaps), not a picture's display
-    transform (matc.runtime.tonemap)."""
+    transform (matc.imageio.tonemap)."""
     with np.errstate(all="ignore"):
         x = np.clip(np.nan_to_num(np.asarray(linear, dtype=np.float64), nan=0.0), 0.0, 1.0)
         s = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
@@ -647,11 +647,11 @@ def render_gallery(out_dir: str, *, size: int = 384, samples: int = 9,
     after the material, into ``out_dir``, in the studio environment with the
     default display transform; a material with animation fragments also gets
     a GIF over GALLERY_ANIMATION (its still is at GALLERY_STILL_TIME); bitmap
-    nodes read the files each source ships (matc.runtime.default_bitmaps).
+    nodes read the files each source ships (matc.run.default_bitmaps).
     ``only``: just the materials of these names.  Returns the files written."""
     from matc.compiler import compile_paths
     from matc.frontend.loader import bundled_stdlib
-    from matc.runtime.render import source_bitmaps
+    from matc.run.runs import source_bitmaps
     if sources is None:
         std = bundled_stdlib()
         sources = sorted(str(p) for p in Path(std).glob("*.mat")) if std else []

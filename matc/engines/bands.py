@@ -20,9 +20,9 @@ attributes: ``start(material, settings, context)`` returns the function of
 optional ``close()``; ``band_points``, the band size it prefers;
 ``unusable(settings)``, why it cannot bake ``settings`` here (None: it can).
 "numpy" is :func:`numpy_engine`, the reference.  A plug-in registers itself
-from its own module ``matc.runtime.engine_<name>`` (see matc.runtime.engines), which
+from its own module ``matc.engines.plugins.<name>`` (see matc.engines.registry), which
 :func:`get_engine` imports on demand (so ``--engine gl`` loads
-``matc/runtime/engine_gl.py``).  ``auto`` picks one (:func:`resolve_engine`): the
+``matc/engines/plugins/gl.py``).  ``auto`` picks one (:func:`resolve_engine`): the
 first of engines.AUTO_ORDER that can bake the settings, so gl where a GL
 driver answers and the bake is float32, numpy otherwise.
 
@@ -31,7 +31,7 @@ channel Y holding ``(R + G + B) / 3`` (the published text's distance,
 computed as ((R + G) + B) / 3 in the bake's precision).  How each file
 stores them, and the attributes it carries (``matc:source_sha256``,
 ``matc:material``, ``matc:version``, ``matc:settings``, ``matc:engine``, the
-colour space), is matc.runtime.image_files's to decide.
+colour space), is matc.imageio.files's to decide.
 """
 from __future__ import annotations
 
@@ -44,13 +44,13 @@ from typing import Callable, Iterator, Optional
 
 import numpy as np
 
-from matc.runtime import engines, workers
+from matc.engines import registry as engines; from matc.engines import workers
 from matc.system.atomic import atomic_path
 from matc.ir.context import BakeContext
 from matc.diagnostics import MatcError, diag
 from matc.display import display
-from matc.runtime.image_files import Encoding, ImageWriter, choose_encoding, file_kind, metadata
-from matc.runtime.evaluate import evaluate_roots, image_size_problems, output_root, plane_points, sample_offsets
+from matc.imageio.files import Encoding, ImageWriter, choose_encoding, file_kind, metadata
+from matc.engines.evaluate import evaluate_roots, image_size_problems, output_root, plane_points, sample_offsets
 from matc.ir.fragments import Material
 
 #: Surface points evaluated at once (a band is this many points, at least one row).
@@ -79,7 +79,7 @@ class BakeSettings:
     mipmap: bool = False            # a tiled, mip-mapped texture (.exr; .tx always is)
     engine: str = "numpy"
     shrink_constant: bool = False
-    sampling: Optional[object] = None   # matc.runtime.sampling.SamplingChoice when samples were chosen by auto
+    sampling: Optional[object] = None   # matc.run.sampling.SamplingChoice when samples were chosen by auto
     tileable: bool = False          # opposite edges meet: noise made periodic (matc.passes.tiling)
 
     @property
@@ -89,7 +89,7 @@ class BakeSettings:
     @property
     def role(self) -> str:
         """The map's role (image_files.ROLES): a height is data, linear in every file."""
-        from matc.runtime.maps import map_role
+        from matc.run.maps import map_role
         return map_role(self.output)
 
     @property
@@ -297,7 +297,7 @@ class StartedEngine:
     thread_safe: bool
     band_points: int
     passed_over: list               # auto: "name: why" for each engine it did not take
-    process_safe: bool = False      # band pickles and runs in a band worker (matc.runtime.workers)
+    process_safe: bool = False      # band pickles and runs in a band worker (matc.engines.workers)
     note: str = ""                  # auto: why an engine failed to set up and numpy bakes instead
 
     def close(self):
@@ -399,7 +399,7 @@ def band_channels(band: Callable, settings: BakeSettings, rows: tuple[int, int])
 
 def _pooled(run: Callable, bands: list):
     """(first row, end row, pixels) of each band, baked by the band workers
-    (matc.runtime.workers) where they are running, or where the first band,
+    (matc.engines.workers) where they are running, or where the first band,
     baked here, says that the rest would take long enough to pay for
     starting them; in this process otherwise."""
     pool = workers.running()

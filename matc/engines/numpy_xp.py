@@ -1,5 +1,5 @@
 """The semantics' ``xp`` namespace over numpy arrays of one dtype (the
-arithmetic; matc.runtime.evaluate adds the scene)."""
+arithmetic; matc.engines.evaluate adds the scene)."""
 from __future__ import annotations
 
 import numpy as np

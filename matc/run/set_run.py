@@ -6,7 +6,7 @@ Everything that can be refused is refused before the first pixel: unknown
 maps, maps whose output a material lacks, a pattern that writes two maps to
 one file, a file that is one of the inputs, an output directory that does not
 exist.  Materials are then baked in order, each set whole or not at all
-(matc.runtime.bake_set)."""
+(matc.run.set_baker)."""
 from __future__ import annotations
 
 import dataclasses
@@ -19,7 +19,7 @@ from typing import Callable, Optional, Sequence
 from matc.compiler import compile_paths
 from matc.diagnostics import MatcError, Outcome, diag
 from matc.display import display
-from matc.runtime.render import ContextOptions, _scene, _sha256, plane_context, source_bitmaps
+from matc.run.runs import ContextOptions, _scene, _sha256, plane_context, source_bitmaps
 from matc.system.atomic import guard_outputs, write_error
 from matc.system.inputs import source_path
 
@@ -29,7 +29,7 @@ PATTERN_FIELDS = ("material", "map")
 @dataclass
 class BakedSet(Outcome):
     diagnostics: list = field(default_factory=list)
-    sets: tuple = ()                    # matc.runtime.texture_set.TextureSet per material, when written
+    sets: tuple = ()                    # matc.run.texture_set.TextureSet per material, when written
     pixels: dict = field(default_factory=dict)      # material -> {map: (H, W, C) array}, baked to memory
     engine: str = ""                    # what baked them (with why)
     imports: tuple = ()
@@ -105,7 +105,7 @@ def package_outputs(packages, materials: Sequence[str]) -> dict:
 
 def _displaced(material, side: str) -> bool:
     """Whether ``material`` has a displacement output on ``side`` (a normal map can be made of it)."""
-    from matc.runtime.evaluate import output_root
+    from matc.engines.evaluate import output_root
     try:
         output_root(material, "displacement", side)
     except MatcError:
@@ -140,8 +140,8 @@ def tile_plan(plan, settings, diags: list):
 def set_samples(plan, settings, paths: Optional[dict]):
     """``settings`` with the samples --samples auto chooses for ``plan``: the
     most that any of its maps needs in its own file's encoding."""
-    from matc.runtime import sampling
-    from matc.runtime.image_files import file_kind
+    from matc.run import sampling
+    from matc.imageio.files import file_kind
     best = None
     for m in plan.maps:
         kind = file_kind(paths[m.name]) if paths is not None else None
@@ -161,17 +161,17 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
     """Bake the texture set ``maps`` (matc-bake(1), MAPS) of ``source``'s
     ``materials`` (None: every material) to the files ``pattern`` names
     ({material}, {map}) or, when ``pattern`` is None, to ``BakedSet.pixels``.
-    ``settings`` is a matc.runtime.bake.BakeSettings (its output and
-    shrink_constant are not used), ``map_options`` a matc.runtime.maps.MapOptions.
+    ``settings`` is a matc.engines.bands.BakeSettings (its output and
+    shrink_constant are not used), ``map_options`` a matc.run.maps.MapOptions.
     ``packages``: (option, path) pairs, ("--gltf", "a.gltf") or ("--mtlx",
     "{material}.mtlx"), written of each material's set after it
     (matc.backends.packages); the maps they are made of are baked too, and
     everything they would refuse is refused before the first pixel."""
     from matc.backends.packages import check_packages, seam_note, usage, with_package_maps, write_package
-    from matc.runtime.bake import BakeSettings, check_settings
-    from matc.runtime.bake_set import ENGINE_NOTE, bake_set as bake_plan, check_paths, refuse_gl
-    from matc.runtime.evaluate import check_context
-    from matc.runtime.maps import MapOptions, map_role, plan_set
+    from matc.engines.bands import BakeSettings, check_settings
+    from matc.run.set_baker import ENGINE_NOTE, bake_set as bake_plan, check_paths, refuse_gl
+    from matc.engines.evaluate import check_context
+    from matc.run.maps import MapOptions, map_role, plan_set
     settings = settings or BakeSettings()
     map_options = map_options or MapOptions()
     options = context or ContextOptions()
@@ -184,7 +184,7 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
         bad = map_options.problems()
         if bad:
             raise MatcError([diag("E901", m) for m in bad])
-        from matc.runtime.sampling import AUTO
+        from matc.run.sampling import AUTO
         auto = settings.samples == AUTO
         check_settings(dataclasses.replace(settings, samples=1) if auto else settings)
         refuse_gl(settings.engine)

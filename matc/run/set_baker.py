@@ -1,4 +1,4 @@
-"""Baking a texture set: every map of a matc.runtime.maps.SetPlan from one
+"""Baking a texture set: every map of a matc.run.maps.SetPlan from one
 evaluation per band, to files (each through matc.system.atomic) or arrays.
 
 A band evaluates the plan's roots at the pixels' samples in one walk of the
@@ -32,13 +32,13 @@ from typing import Callable, Optional
 import numpy as np
 
 from matc.diagnostics import MatcError, diag
-from matc.runtime.bake import (BAND_POINTS, BakeSettings, StartedEngine, _Behind, bake_bands, box_filter,
+from matc.engines.bands import (BAND_POINTS, BakeSettings, StartedEngine, _Behind, bake_bands, box_filter,
                                evaluate_tiled, sample_mean)
-from matc.runtime.image_files import Encoding, ImageWriter, choose_encoding, file_kind, metadata
-from matc.runtime.evaluate import plane_points, sample_offsets, surface_points
-from matc.runtime.maps import MapOptions, SetPlan
-from matc.runtime.seam import SeamMeter
-from matc.runtime.texture_set import TextureSet, WrittenMap
+from matc.imageio.files import Encoding, ImageWriter, choose_encoding, file_kind, metadata
+from matc.engines.evaluate import plane_points, sample_offsets, surface_points
+from matc.run.maps import MapOptions, SetPlan
+from matc.run.seam import SeamMeter
+from matc.run.texture_set import TextureSet, WrittenMap
 from matc.system.atomic import atomic_path, write_error
 
 ENGINE = "numpy"
@@ -64,7 +64,7 @@ def corner_points(settings: BakeSettings, rows: tuple, context) -> tuple:
 
 
 def height_of(rgb: np.ndarray) -> np.ndarray:
-    """A displacement colour's height, (R + G + B) / 3, as matc.runtime.bake's displacement bakes it."""
+    """A displacement colour's height, (R + G + B) / 3, as matc.engines.bands's displacement bakes it."""
     dt = rgb.dtype.type
     with np.errstate(all="ignore"):
         return (rgb[..., 0] + rgb[..., 1] + rgb[..., 2]) / dt(3.0)

@@ -51,7 +51,7 @@ class Encoding:
     role: str                       # "color" or "data" (ROLES)
     pixel_type: str                 # OpenImageIO's name: "uint8", "uint16", "half", "float"
     compression: Optional[str]      # None where the format has no choice (PNG)
-    mipmap: bool = False            # tiled and mip-mapped (matc.runtime.mip_writer)
+    mipmap: bool = False            # tiled and mip-mapped (matc.imageio.mip_writer)
 
     @property
     def integer(self) -> bool:
@@ -170,7 +170,7 @@ def image_spec(encoding: Encoding, channels: tuple, width: int, height: int, met
 class ImageWriter:
     """Scanlines into ``tmp`` (the temporary file); errors name ``path``, the
     output.  A mip-mapped file is written in bands too, its lower levels made
-    as the bands come (matc.runtime.mip_writer)."""
+    as the bands come (matc.imageio.mip_writer)."""
 
     def __init__(self, tmp: str, path: str, encoding: Encoding, channels: tuple, width: int, height: int,
                  meta: dict):
@@ -178,7 +178,7 @@ class ImageWriter:
         self.encoding, self.path, self.tmp = encoding, path, tmp
         self.spec = image_spec(encoding, channels, width, height, meta)
         if encoding.mipmap:
-            from matc.runtime.mip_writer import MipWriter
+            from matc.imageio.mip_writer import MipWriter
             self.out = MipWriter(tmp, path, self.spec, encoding.kind, encoding.pixel_type)
             return
         self.out = oiio.ImageOutput.create(tmp)

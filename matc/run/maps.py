@@ -115,7 +115,7 @@ def unknown_map_error(name: str, material: Material) -> MatcError:
 
 
 def _root(material: Material, label: str, side: str, map_name: str) -> int:
-    from matc.runtime.evaluate import output_root
+    from matc.engines.evaluate import output_root
     try:
         return output_root(material, label, side)
     except MatcError as e:
@@ -127,7 +127,7 @@ def _root(material: Material, label: str, side: str, map_name: str) -> int:
 
 
 def _needed(material: Material, root: int, context: BakeContext) -> list:
-    from matc.runtime.evaluate import needed
+    from matc.engines.evaluate import needed
     return needed(material, root, context)
 
 

@@ -26,11 +26,11 @@ from __future__ import annotations
 import numpy as np
 
 from matc.ir.context import STUDIO_ENVIRONMENT
-from matc.runtime.envmap import texel_directions
+from matc.imageio.envmap import texel_directions
 
 STUDIO_SIZE = (256, 128)        # width, height: 2:1, lat-long
 
-KEY = (-0.5, 0.6, 0.65)         # the preview's key light direction (matc.runtime.preview.PREVIEW_LIGHTS)
+KEY = (-0.5, 0.6, 0.65)         # the preview's key light direction (matc.run.preview.PREVIEW_LIGHTS)
 FILL = (0.75, 0.05, 0.65)
 RIM = (0.4, 0.3, -0.85)         # the preview's back light direction
 
@@ -79,5 +79,5 @@ def studio_pixels(width: int = STUDIO_SIZE[0], height: int = STUDIO_SIZE[1]) -> 
 def write_studio(path: str = str(STUDIO_ENVIRONMENT)) -> None:
     """Write the studio as a half-float, zip-compressed EXR (atomically); by
     default over the bundled file, matc/data/environments/studio.exr."""
-    from matc.runtime.preview import write_image
+    from matc.run.preview import write_image
     write_image(studio_pixels(), path, {"matc:environment": "studio"})

@@ -72,7 +72,7 @@ from matc.display import display
 from matc.limits import MAX_BITMAP_TEXELS, MAX_ENVIRONMENT_TEXELS, MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, MAX_ROW_SAMPLES, MAX_SAMPLES
 from matc.ir.fragments import Fragment, FragmentType, Geometry, Light, Material, Reflection, Texture, Transparency
 from matc.passes.fold import known_constants
-from matc.runtime.noise import NoiseMath
+from matc.engines.noise import NoiseMath
 from matc.semantics.lighting import point_light
 from matc.semantics.table import read_links as reads, value
 
@@ -211,10 +211,10 @@ _IRRADIANCE: dict = {}      # id(image) -> (image, its coefficients)
 
 
 def image_irradiance(img: Image) -> tuple:
-    """matc.runtime.envmap.irradiance_coefficients of ``img``, computed once per image."""
+    """matc.imageio.envmap.irradiance_coefficients of ``img``, computed once per image."""
     got = _IRRADIANCE.get(id(img))
     if got is None or got[0] is not img:
-        from matc.runtime.envmap import irradiance_coefficients
+        from matc.imageio.envmap import irradiance_coefficients
         if len(_IRRADIANCE) > 16:
             _IRRADIANCE.clear()
         got = _IRRADIANCE[id(img)] = (img, irradiance_coefficients(img.pixels))

@@ -139,8 +139,8 @@ def probe_pixels(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
 def probe(material, settings, context, samples: int, pixels, root: Optional[int] = None) -> np.ndarray:
     """The probe pixels baked at ``samples``, in the file's channels, flat
     (``root``: that fragment's colour instead of the settings' output)."""
-    from matc.runtime.bake import BAND_POINTS, sample_mean, to_channels
-    from matc.runtime.evaluate import evaluate, evaluate_roots, plane_points
+    from matc.engines.bands import BAND_POINTS, sample_mean, to_channels
+    from matc.engines.evaluate import evaluate, evaluate_roots, plane_points
     cols, rows = pixels
     step = max(1, BAND_POINTS // samples)
     out = []
@@ -177,11 +177,11 @@ def choose_samples(material, settings, context, encoding: Encoding, root: Option
     of ``encoding`` (see the module docstring).  ``settings.samples`` is
     ignored; the rest of ``settings`` is the bake's.  ``root``: measure that
     fragment (a map of a texture set) instead of the settings' output."""
-    from matc.runtime.evaluate import constant_values, output_root
+    from matc.engines.evaluate import constant_values, output_root
     fid = output_root(material, settings.output, settings.side) if root is None else root
     if fid in constant_values(material):
         return SamplingChoice(1, 0.0, 0.0, encoding.target, REFERENCE_SAMPLES, 0, True, ((1, 0.0),))
-    from matc.runtime.evaluate import image_size_problems
+    from matc.engines.evaluate import image_size_problems
     # a row of a wide bake holds at most MAX_ROW_SAMPLES samples: fewer counts are open to it
     counts = [n for n in CANDIDATES if not image_size_problems(settings.width, settings.height, n)] or [1]
     pixels = probe_pixels(settings.width, settings.height)

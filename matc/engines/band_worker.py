@@ -1,9 +1,9 @@
-"""A band worker: the process at the other end of matc.runtime.workers.
+"""A band worker: the process at the other end of matc.engines.workers.
 
 Started by workers._Worker (which puts this matc on the path and
 calls :func:`main`).  It reads requests from its
 standard input and answers on a copy of its standard output, each message a
-pickle behind an 8-byte length (matc.runtime.workers.send / receive):
+pickle behind an 8-byte length (matc.engines.workers.send / receive):
 
 * ``("job", job, band)``: ``band``, a picklable function of pixel rows, is the
   job's (only the newest job is kept);
@@ -29,8 +29,8 @@ def main() -> int:
     os.dup2(sys.stderr.fileno(), sys.stdout.fileno())
     if hasattr(signal, "SIGINT"):
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from matc.runtime import bake  # noqa: F401  (the evaluator's imports, before saying ready)
-    from matc.runtime.workers import receive, send
+    from matc.engines import bands as bake  # noqa: F401  (the evaluator's imports, before saying ready)
+    from matc.engines.workers import receive, send
 
     requests = sys.stdin.buffer
     send(answers, ("ready",))
