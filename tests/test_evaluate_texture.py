@@ -161,12 +161,12 @@ def huge_png(path, width=16385, height=16384):
 
 
 def test_a_bitmap_above_the_limit_is_refused_from_its_header(tmp_path, monkeypatch):
-    import matc.engines.evaluate as evaluate_mod
+    import matc.imageio.read as read_mod
     path = write(tmp_path / "b.exr", np.zeros((4, 5, 3)))
     cached = write(tmp_path / "c.exr", np.zeros((4, 5, 3)))
     assert load_image(cached).pixels.shape == (4, 5, 3)
-    monkeypatch.setattr(evaluate_mod, "MAX_BITMAP_TEXELS", 16)     # 20 texels: over a lowered limit
-    monkeypatch.setattr(evaluate_mod, "_read_pixels", lambda *a: pytest.fail("pixels read"))
+    monkeypatch.setattr(read_mod, "MAX_BITMAP_TEXELS", 16)     # 20 texels: over a lowered limit
+    monkeypatch.setattr(read_mod, "_read_pixels", lambda *a: pytest.fail("pixels read"))
     diags = check_context(mat(TEX.format(extra="")), "color", "front", BakeContext(bitmaps={4: path}))
     assert [d.code for d in diags] == ["E703"]
     assert "5x4, 20 texels: at most 16 (4x4)" in diags[0].message and "b.exr" in diags[0].message

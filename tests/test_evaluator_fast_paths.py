@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from matc.frontend.loader import load_source
-from matc.engines import noise; from matc.engines import numpy_xp
+from matc.engines import noise, numpy_xp
 from matc.ir.context import BakeContext
 from matc.engines.evaluate import evaluate, plane_points
 from matc.engines.numpy_xp import NumpyMath

@@ -329,7 +329,8 @@ def test_pictures_do_not_depend_on_numpys_simd_loops(tmp_path):
         pytest.skip("numpy dispatches to no CPU-specific loops here")
     script = ("import hashlib, numpy as np\n"
               "from matc.run import preview as pv\n"
-              "from matc.engines.evaluate import environment_along, srgb_to_linear\n"
+              "from matc.engines.evaluate import environment_along\n"
+              "from matc.imageio.read import srgb_to_linear\n"
               "d = np.random.default_rng(5).normal(size=(200000, 3))\n"
               "d /= np.linalg.norm(d, axis=1, keepdims=True)\n"
               "env = environment_along(pv.preview_context(), d, np.float32)\n"

@@ -44,12 +44,12 @@ from typing import Callable, Iterator, Optional
 
 import numpy as np
 
-from matc.engines import registry as engines; from matc.engines import workers
+from matc.engines import registry as engines, workers
 from matc.system.atomic import atomic_path
 from matc.ir.context import BakeContext
 from matc.diagnostics import MatcError, diag
 from matc.display import display
-from matc.imageio.files import Encoding, ImageWriter, choose_encoding, file_kind, metadata
+from matc.imageio.files import Encoding, ImageWriter, choose_encoding, file_kind, map_role, metadata
 from matc.engines.evaluate import evaluate_roots, image_size_problems, output_root, plane_points, sample_offsets
 from matc.ir.fragments import Material
 
@@ -89,7 +89,6 @@ class BakeSettings:
     @property
     def role(self) -> str:
         """The map's role (image_files.ROLES): a height is data, linear in every file."""
-        from matc.run.maps import map_role
         return map_role(self.output)
 
     @property

@@ -238,7 +238,8 @@ def _bind_scene(shader, interface, material, context, dtype):
     """Textures and the uniforms the shader's initialisers cannot hold (they
     come from files): bitmaps, the environment image and its irradiance."""
     import moderngl
-    from matc.engines.evaluate import _Evaluator, _image, load_environment
+    from matc.engines.evaluate import _Evaluator, _image
+    from matc.imageio.read import load_environment
 
     ctx = gl_context()
     # Every uniform's value, set explicitly: initialisers cannot hold NaN, and

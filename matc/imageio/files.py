@@ -23,6 +23,16 @@ from matc.system.atomic import write_error
 
 ROLES = ("color", "data")
 
+#: The role of each map a set can hold: colour maps are sRGB-encoded in
+#: integer files, data maps linear everywhere.  Any other output label is a
+#: colour.  (Here, below the engines and the run layer, because both ask it.)
+MAP_ROLES = {"color": "color", "albedo": "color", "reflection": "data", "height": "data", "normal": "data",
+             "displacement": "data"}
+
+
+def map_role(name: str) -> str:
+    return MAP_ROLES.get(name, "color")
+
 #: extension -> file kind; ".tx" is OpenImageIO's tiled, mip-mapped TIFF texture.
 KINDS = {".exr": "exr", ".png": "png", ".tif": "tiff", ".tiff": "tiff", ".tx": "tx"}
 

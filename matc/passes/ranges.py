@@ -125,7 +125,7 @@ _BLACK_RANGE = Range.of(Interval.point(0.0))
 def _image_bounds(src) -> Optional[ImageBounds]:
     """An image's size and channel ranges (``src``: a path or a loaded Image),
     None when it cannot be read (the bake reports that)."""
-    from matc.engines.evaluate import Image, load_image
+    from matc.imageio.read import Image, load_image
     import numpy as np
     try:
         img = src if isinstance(src, Image) else load_image(src)
@@ -195,7 +195,7 @@ class _ContextScene(Scene):
         return self._image(self.ctx.environment.file or "")
 
     def environment_irradiance(self) -> tuple:
-        from matc.engines.evaluate import image_irradiance, load_environment
+        from matc.imageio.read import image_irradiance, load_environment
         return image_irradiance(load_environment(self.ctx.environment.file or ""))
 
     def bitmap(self, frag) -> tuple:
@@ -215,7 +215,7 @@ class _ContextScene(Scene):
 
 
 def _image_channel(src, layer: str) -> Optional[int]:
-    from matc.engines.evaluate import Image, load_image
+    from matc.imageio.read import Image, load_image
     return (src if isinstance(src, Image) else load_image(src)).channel(layer)
 
 

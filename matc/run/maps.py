@@ -31,6 +31,7 @@ from matc.ir.fragments import (Alternative, Blender, BlendType, Color, Light, Ma
 from matc.ir.printer import describe
 from matc.ir.context import BakeContext
 from matc.semantics.table import read_links
+from matc.imageio.files import map_role
 
 #: The maps matc defines beyond the material's own output labels.
 DEFINED_MAPS = ("color", "albedo", "normal", "height", "reflection")
@@ -65,17 +66,6 @@ class MapOptions:
         if not (s == s and abs(s) < float("inf")):
             bad.append(f"normal strength must be a finite number, not {s}")
         return bad
-
-
-#: The role of each map a set can hold (image_files.ROLES): colour maps are
-#: sRGB-encoded in integer files, data maps linear everywhere.  Any other
-#: output label is a colour.
-MAP_ROLES = {"color": "color", "albedo": "color", "reflection": "data", "height": "data", "normal": "data",
-             "displacement": "data"}
-
-
-def map_role(name: str) -> str:
-    return MAP_ROLES.get(name, "color")
 
 
 @dataclass(frozen=True)

@@ -159,7 +159,7 @@ def vml_bitmaps(source, input_format: Optional[str]) -> dict:
     name = _shown(source)
     if input_format is None and sniff(name, data) != "vml":
         return {}
-    from matc.engines.evaluate import Image
+    from matc.imageio.read import Image
     from matc.readers.vml import load_vml_scene
     out = {}
     for node, bm in sorted(load_vml_scene(data, name).bitmaps.items()):
