@@ -1,7 +1,7 @@
 """Packages of a baked texture set that engines and DCC tools open as they
 are: a glTF 2.0 asset (:mod:`.gltf`) and a MaterialX document (:mod:`.mtlx`).
 
-Each writer is a pure function of a :class:`~matc.runtime.texture_set.TextureSet`
+Each writer is a pure function of a :class:`~matc.run.texture_set.TextureSet`
 and the package's own path (image references are relative to it) that
 returns the package's bytes; :func:`write_package` writes them atomically.
 What a package needs of the set, and what it cannot take, is checked twice
