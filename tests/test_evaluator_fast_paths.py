@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 
 from matc.frontend.loader import load_source
-from matc.engines import noise, numpy_xp
+from matc.engines import noise
+from matc.semantics import numpy_xp
 from matc.ir.context import BakeContext
 from matc.engines.evaluate import evaluate, plane_points
-from matc.engines.numpy_xp import NumpyMath
+from matc.semantics.numpy_xp import NumpyMath
 from matc.semantics.xp import SCALAR, channelwise
 
 

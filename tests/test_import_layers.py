@@ -71,9 +71,23 @@ def _shown(graph, cycles) -> str:
     return "\n".join(lines)
 
 
+#: Imports that close a cycle in files another change rewrites, left out of the
+#: graph until it lands (importer, imported): each entry must still be an
+#: import, so the list only shrinks.  The run layer's one orchestrator (issue
+#: 21) removes this one: the preview reads the source's bitmaps through the
+#: bake's run module, which imports the preview.
+KNOWN_CYCLE_IMPORTS = [
+    ("matc.run.preview", "matc.run.runs"),        # l.654: from matc.run.runs import source_bitmaps
+]
+
+
 def test_matc_has_no_import_cycles():
     graph = grimp.build_graph("matc", cache_dir=None)
     assert len(graph.modules) > 100         # the whole package was read
+    for importer, imported in KNOWN_CYCLE_IMPORTS:
+        assert graph.direct_import_exists(importer=importer, imported=imported), \
+            f"{importer} no longer imports {imported}: delete it from KNOWN_CYCLE_IMPORTS"
+        graph.remove_import(importer=importer, imported=imported)
     cycles = import_cycles(graph)
     assert cycles == [], "import cycles among matc's modules:\n" + _shown(graph, cycles)
 

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from matc.engines.numpy_xp import NumpyMath
+from matc.semantics.numpy_xp import NumpyMath
 from matc.semantics.noise import UNTILED, in_range, wrap_cell
 
 from matc.semantics.noise_tables import (GRADIENTS, PERIOD, PERM, POINT_JITTER_SALT,  # noqa: F401

@@ -508,7 +508,7 @@ def chain_value(chain: tuple, x: np.ndarray) -> np.ndarray:
     """What the summed linear ramps of ``chain`` compute, with the ramp
     fragment's own semantics (numpy, float64)."""
     from matc.ir.fragments import Ramp, RampPoint, RampType
-    from matc.engines.numpy_xp import NumpyMath
+    from matc.semantics.numpy_xp import NumpyMath
     from matc.semantics.ramp import ramp
 
     xp = NumpyMath(np.float64)

@@ -15,7 +15,7 @@ from typing import Optional
 
 import numpy as np
 
-from matc import __version__
+from matc.version import __version__
 from matc.diagnostics import MatcError, diag
 from matc.display import json_safe
 from matc.srgb import srgb_encode

@@ -466,7 +466,7 @@ def wrap_step(ramps, y0: float, y1: float, step: float) -> Optional[tuple]:
     piece decide; pieces narrower than float32 can resolve (the steps that
     floor and fract make with two points a float apart) are left out."""
     import numpy as np
-    from matc.engines.numpy_xp import NumpyMath
+    from matc.semantics.numpy_xp import NumpyMath
     from matc.semantics.ramp import ramp
     xp = NumpyMath(np.float64)
     ys = np.array([y0])               # an edge of one value (or narrower than a float32 step)

@@ -56,7 +56,7 @@ from typing import Iterable, Iterator, Optional
 
 import numpy as np
 
-from matc import __version__
+from matc.version import __version__
 from matc.system.atomic import atomic_path, write_error
 from matc.ir.context import STUDIO_ENVIRONMENT, BakeContext, Environment, LightSource, normalize
 from matc.imageio.tonemap import DisplayTransform

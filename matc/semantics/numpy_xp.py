@@ -1,5 +1,8 @@
 """The semantics' ``xp`` namespace over numpy arrays of one dtype (the
-arithmetic; matc.engines.evaluate adds the scene)."""
+arithmetic; matc.engines.evaluate adds the scene).  Here, beside the
+semantics and the only module of them that needs numpy (imported only where
+it is used), because the passes (tiling's float64 checks) and the front end
+(fitting ramps) compute with it as well as the engines above them."""
 from __future__ import annotations
 
 import numpy as np
