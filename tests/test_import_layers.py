@@ -119,3 +119,21 @@ def test_a_layer_importing_upwards_inside_a_function_breaks_the_layers(tmp_path,
     })
     broken = graph.find_illegal_dependencies_for_layers(layers=("high", "low"), containers={"layered_probe"})
     assert [(d.importer, d.imported) for d in broken] == [("layered_probe.low", "layered_probe.high")]
+
+
+def test_every_part_of_matc_is_in_a_layer():
+    """A new folder or top-level module named in no layer would be checked by
+    no contract: each child of the package is on some line of the layers."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:             # Python 3.10
+        import tomli as tomllib
+    from pathlib import Path
+    root = Path(__file__).resolve().parent.parent
+    contracts = tomllib.loads((root / "pyproject.toml").read_text("utf-8"))["tool"]["importlinter"]["contracts"]
+    lines = next(c for c in contracts if c["type"] == "layers")["layers"]
+    named = {name.strip() for line in lines for name in line.replace(":", "|").split("|")}
+    graph = grimp.build_graph("matc", cache_dir=None)
+    children = graph.find_children("matc")
+    assert children - named == set(), "in no layer of pyproject.toml's contract"
+    assert named - children == set(), "named in the layers but not in matc"
