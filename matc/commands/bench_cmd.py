@@ -9,8 +9,8 @@ import click
 from matc import api
 from matc.limits import MAX_IMAGE_SIDE, MAX_SAMPLES
 from matc.commands.common import show
-from matc.commands.options import (INPUT_KINDS, SIZE, Renamed, RenamedOptions, color_option, context_options,
-                                   input_kind)
+from matc.commands.options import (INPUT_KINDS, SIZE, Renamed, RenamedOptions, approx_error_option, color_option,
+                                   context_options, input_kind)
 
 
 def _sizes(text: str) -> list[tuple[int, int]]:
@@ -66,12 +66,15 @@ def _ints(text: str, what: str, top: int) -> list[int]:
               help="A small grid: size 64, 1 and 4 samples, memory traced inline.")
 @click.option("-f", "--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True,
               help="table: for people; json: format matc-bench, version 1.")
+@click.option("--alternative", type=click.Choice(["a", "b"]),
+              help="Bench only this path of every alternative (default: both, where the output reads one).")
 @context_options
 @click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True)
+@approx_error_option
 @color_option
 def command(file, material, label, side, sizes, samples_, precisions, repeat, memory, target, target_format, quick,
-            fmt, scene,
-            layers, bitmaps, lights, environment, time_, input_format, color):
+            fmt, alternative, scene, layers, bitmaps, lights, environment, time_, input_format, color,
+            approx_error=None):
     """Bake FILE's material at a grid of settings (precision, samples per pixel,
     alternative path, size) and report, per bake, wall time, peak memory, and
     max abs error and PSNR against a float64 64-sample reference; then the
@@ -86,7 +89,8 @@ def command(file, material, label, side, sizes, samples_, precisions, repeat, me
     if quick:
         size_list, sample_list, memory = [(64, 64)], [1, 4], "inline"
     options = api.ContextOptions(scene=scene, layers=layers, bitmaps=bitmaps, lights=lights,
-                                 environment=environment, time=time_)
+                                 environment=environment, time=time_, alternative=alternative,
+                                 approx_error=approx_error)
     tty = sys.stderr.isatty()
 
     def progress(material, text):

@@ -11,7 +11,7 @@ from matc.limits import MAX_PREVIEW_FRAMES, MAX_PREVIEW_SIZE, MAX_SAMPLES, MAX_S
 from matc.imageio.tonemap import DEFAULT_CONFIG, DEFAULT_DISPLAY, DEFAULT_VIEW, DisplayTransform
 from matc.commands.common import show
 from matc.commands.options import (FINITE, INPUT_KINDS, LABEL_RENAMES, SIZE, RenamedOptions, color_option,
-                                   context_options, input_kind)
+                                   approx_error_option, context_options, input_kind)
 
 
 
@@ -66,10 +66,11 @@ class Span(click.ParamType):
               help="Frames of --animate, played in real time.")
 @context_options
 @click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True)
+@approx_error_option
 @color_option
 def command(files, out, sheet, columns, material, label, size, samples, precision, cutaway, alternative, view,
             display_, ocio_config, exposure, animate, frames, scene, layers, bitmaps, lights, environment, time_,
-            input_format, color):
+            input_format, color, approx_error=None):
     """Render FILE's material on a sphere to an image: lit by the studio
     environment (or --environment) and lights, cut open where the material
     has a back side, over a checker that transparency sees through, and
@@ -89,7 +90,7 @@ def command(files, out, sheet, columns, material, label, size, samples, precisio
                                cutaway=cutaway, display=DisplayTransform(ocio_config, display_, view, exposure),
                                animate=TimeRange(animate[0], animate[1], frames) if animate else None)
     options = api.ContextOptions(scene=scene, layers=layers, bitmaps=bitmaps, lights=lights, environment=environment,
-                                 time=time_, alternative=alternative)
+                                 time=time_, alternative=alternative, approx_error=approx_error)
     if sheet:
         res = api.render_sheet(list(files), sheet, settings=settings, context=options,
                                input_format=input_kind(input_format), columns=columns)

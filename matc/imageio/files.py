@@ -212,3 +212,53 @@ class ImageWriter:
     def abandon(self):
         """Close without checking: the file is being discarded."""
         self.out.abandon() if self.encoding.mipmap else self.out.close()
+
+
+class BehindWriter:
+    """An ImageWriter fed from a thread of its own: bands are handed over in order
+    and written while the engine computes the next ones (the GL engine's
+    dispatch blocks the calling thread, so writing there would leave the
+    write's CPU time serial; OpenImageIO releases the GIL while it encodes).
+    At most ``depth`` bands wait, so memory stays bounded.  The writer's
+    error is raised on the calling thread, at the next band or at finish."""
+
+    def __init__(self, writer: ImageWriter, depth: int = 2):
+        import queue
+        import threading
+        self.writer = writer
+        self.waiting = queue.Queue(maxsize=depth)
+        self.error: Optional[BaseException] = None
+        self.dropping = False           # abandoned: take bands off the queue, write none
+        self.thread = threading.Thread(target=self._drain, name="matc-write", daemon=True)
+        self.thread.start()
+
+    def _drain(self):
+        while True:
+            band = self.waiting.get()
+            if band is None:
+                return
+            if self.error is None and not self.dropping:
+                try:
+                    self.writer.write(*band)
+                except BaseException as e:      # handed to the calling thread
+                    self.error = e
+
+    def _raise(self):
+        if self.error is not None:
+            raise self.error
+
+    def write(self, y0: int, y1: int, px: np.ndarray):
+        self._raise()
+        self.waiting.put((y0, y1, px))
+
+    def finish(self):
+        """Wait until every band is written; raise the writer's error."""
+        self.waiting.put(None)
+        self.thread.join()
+        self._raise()
+
+    def abandon(self):
+        """Stop writing (the file is discarded) and wait for the thread."""
+        self.dropping = True
+        self.waiting.put(None)
+        self.thread.join()

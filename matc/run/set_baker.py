@@ -32,9 +32,9 @@ from typing import Callable, Optional
 import numpy as np
 
 from matc.diagnostics import MatcError, diag
-from matc.engines.bands import (BAND_POINTS, BakeSettings, StartedEngine, _Behind, bake_bands, box_filter,
+from matc.engines.bands import (BAND_POINTS, BakeSettings, StartedEngine, bake_bands, box_filter,
                                evaluate_tiled, sample_mean)
-from matc.imageio.files import Encoding, ImageWriter, choose_encoding, file_kind, metadata
+from matc.imageio.files import BehindWriter, Encoding, ImageWriter, choose_encoding, file_kind, metadata
 from matc.engines.evaluate import plane_points, sample_offsets, surface_points
 from matc.run.maps import MapOptions, SetPlan
 from matc.run.seam import SeamMeter
@@ -246,21 +246,15 @@ class _Sink:
     channels: tuple
     height: bool                            # a height map (its own default bit depth)
     meta: dict
-    writer: Optional[object] = None         # _Behind, streaming
+    writer: Optional[object] = None         # a BehindWriter, streaming
     whole: Optional[np.ndarray] = None      # the map held until the end (baked to arrays)
     spool: Optional[HeightSpool] = None     # a height map's bands, until its range is known
     range: Optional[tuple] = None           # a height map's (min, max), once known
 
 
-def bake_set(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: Optional[dict] = None, *,
-             material_name: str, source_sha256: Optional[str] = None,
-             progress: Optional[Callable[[int, int], None]] = None, follow_links: bool = True) -> tuple:
-    """Bake ``plan`` to ``paths`` (map -> file) or, with ``paths`` None, to
-    arrays: (TextureSet or None, {map: array} or None, seconds).
-    ``follow_links`` False: ``paths`` were made of a pattern, and a symlink
-    at one is replaced rather than written through (matc.system.atomic)."""
-    t0 = time.perf_counter()
-    W, H = settings.width, settings.height
+def _sinks(plan: SetPlan, settings: BakeSettings, options: MapOptions, to_arrays: bool,
+           source_sha256: Optional[str]) -> dict:
+    """map -> its _Sink, with the metadata its file carries."""
     sinks: dict = {}
     for m in plan.maps:
         # matc:settings names the map as a single bake names its label
@@ -272,36 +266,96 @@ def bake_set(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: 
         if m.kind == "normal":
             meta.update(normal_metadata(options))
         sinks[m.name] = _Sink(m.role, m.channels, m.kind == "height", meta)
-        if paths is None:
-            sinks[m.name].whole = np.empty((H, W, len(m.channels)), dtype=settings.dtype)
+        if to_arrays:
+            sinks[m.name].whole = np.empty((settings.height, settings.width, len(m.channels)), dtype=settings.dtype)
+    return sinks
+
+
+def _open_sinks(stack: contextlib.ExitStack, plan: SetPlan, sinks: dict, paths: dict, settings: BakeSettings,
+                follow_links: bool, behind: list) -> None:
+    """Each file's writer (a height's spool, until its range is known); each
+    writer behind goes into ``behind`` as it starts (to be stopped on failure)."""
+    for name, sink in sinks.items():
+        if name in _heights(plan):      # a height's range is known at the end
+            sink.spool = HeightSpool(paths[name], settings.dtype, len(sink.channels), settings.width)
+            stack.callback(sink.spool.close)
+        else:
+            sink.writer = BehindWriter(_open(stack, paths[name], sink, settings, follow_links))
+            behind.append(sink.writer)
+
+
+def _stream(plan: SetPlan, settings: BakeSettings, options: MapOptions, sinks: dict, meters: dict,
+            progress: Optional[Callable[[int, int], None]]) -> None:
+    """Every band of the set into its sinks (and the seam meters)."""
+    for y0, y1, band in set_bands(plan, settings, options):
+        for name, sink in sinks.items():
+            if sink.whole is not None:
+                sink.whole[y0:y1] = band[name]
+            elif sink.spool is not None:
+                sink.spool.write(band[name])
+            else:
+                sink.writer.write(y0, y1, band[name])
+        for name, meter in meters.items():
+            meter.add(band[name])
+        if progress is not None:
+            progress(y1, settings.height)
+
+
+def _finish_heights(plan: SetPlan, sinks: dict, options: MapOptions) -> None:
+    """Each height map's range, now known: recorded, and an array normalised."""
+    for name in _heights(plan):
+        sink = sinks[name]
+        lo, hi = height_range(sink.whole) if sink.whole is not None else (sink.spool.range or (0.0, 0.0))
+        if sink.whole is not None and options.height_range == "normalized":
+            sink.whole[...] = normalized(sink.whole, lo, hi)
+        sink.meta.update(height_metadata(lo, hi, options))
+        sink.range = (lo, hi)
+
+
+def _write_spooled(stack: contextlib.ExitStack, sinks: dict, paths: dict, settings: BakeSettings,
+                   options: MapOptions, follow_links: bool) -> None:
+    """The spooled height maps written, band by band, still before any rename."""
+    W, H = settings.width, settings.height
+    for name, sink in sinks.items():
+        if sink.spool is None:
+            continue
+        w = _open(stack, paths[name], sink, settings, follow_links)
+        step = max(1, BAND_POINTS // W)     # in bands, so the encoder's temporaries stay small
+        for y0, y1, h in sink.spool.bands(H, step):
+            w.write(y0, y1, normalized(h, *sink.range) if options.height_range == "normalized" else h)
+        w.close()
+        sink.spool.close()
+
+
+def _written(plan: SetPlan, sinks: dict, paths: dict, meters: dict, settings: BakeSettings,
+             material_name: str) -> TextureSet:
+    kept = {"matc:settings", "matc:source_sha256", "matc:version"}
+    return TextureSet(material_name, tuple(
+        WrittenMap(material_name, m.name, paths[m.name], m.role, settings.width, settings.height, m.channels,
+                   {k: v for k, v in sinks[m.name].meta.items() if k.startswith("matc:") and k not in kept},
+                   meters[m.name].seam() if m.name in meters else None)
+        for m in plan.maps))
+
+
+def bake_set_plan(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: Optional[dict] = None, *,
+                  material_name: str, source_sha256: Optional[str] = None,
+                  progress: Optional[Callable[[int, int], None]] = None, follow_links: bool = True) -> tuple:
+    """Bake ``plan`` to ``paths`` (map -> file) or, with ``paths`` None, to
+    arrays: (TextureSet or None, {map: array} or None, seconds).
+    ``follow_links`` False: ``paths`` were made of a pattern, and a symlink
+    at one is replaced rather than written through (matc.system.atomic)."""
+    t0 = time.perf_counter()
+    sinks = _sinks(plan, settings, options, paths is None, source_sha256)
     # where the analysis could not show the set tiles, its packages go by the seam measured here
     meters = {m.name: SeamMeter() for m in plan.maps} if plan.tiles is False else {}
     if paths is not None:
         import OpenImageIO  # noqa: F401  (imported before a signal can interrupt its import; see bake_to_file)
     with contextlib.ExitStack() as stack:
-        behind = []
+        behind: list = []
         try:
-            for name, sink in sinks.items():
-                if paths is None:
-                    continue
-                if name in _heights(plan):      # a height's range is known at the end
-                    sink.spool = HeightSpool(paths[name], settings.dtype, len(sink.channels), W)
-                    stack.callback(sink.spool.close)
-                else:
-                    sink.writer = _Behind(_open(stack, paths[name], sink, settings, follow_links))
-                    behind.append(sink.writer)
-            for y0, y1, band in set_bands(plan, settings, options):
-                for name, sink in sinks.items():
-                    if sink.whole is not None:
-                        sink.whole[y0:y1] = band[name]
-                    elif sink.spool is not None:
-                        sink.spool.write(band[name])
-                    else:
-                        sink.writer.write(y0, y1, band[name])
-                for name, meter in meters.items():
-                    meter.add(band[name])
-                if progress is not None:
-                    progress(y1, H)
+            if paths is not None:
+                _open_sinks(stack, plan, sinks, paths, settings, follow_links, behind)
+            _stream(plan, settings, options, sinks, meters, progress)
             for b in behind:
                 b.finish()
         except BaseException:
@@ -311,30 +365,13 @@ def bake_set(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: 
             raise
         for b in behind:
             b.writer.close()
-        for name in _heights(plan):
-            sink = sinks[name]
-            lo, hi = height_range(sink.whole) if sink.whole is not None else (sink.spool.range or (0.0, 0.0))
-            if sink.whole is not None and options.height_range == "normalized":
-                sink.whole[...] = normalized(sink.whole, lo, hi)
-            sink.meta.update(height_metadata(lo, hi, options))
-            sink.range = (lo, hi)
+        _finish_heights(plan, sinks, options)
         if paths is None:
             return None, {n: s.whole for n, s in sinks.items()}, time.perf_counter() - t0
-        for name, sink in sinks.items():
-            if sink.spool is not None:      # spooled to the end: written now, still before any rename
-                w = _open(stack, paths[name], sink, settings, follow_links)
-                step = max(1, BAND_POINTS // W)     # in bands, so the encoder's temporaries stay small
-                for y0, y1, h in sink.spool.bands(H, step):
-                    w.write(y0, y1, normalized(h, *sink.range) if options.height_range == "normalized" else h)
-                w.close()
-                sink.spool.close()
-        written = tuple(WrittenMap(material_name, m.name, paths[m.name], m.role, W, H, m.channels,
-                                   {k: v for k, v in sinks[m.name].meta.items() if k.startswith("matc:")
-                                    and k not in ("matc:settings", "matc:source_sha256", "matc:version")},
-                                   meters[m.name].seam() if m.name in meters else None)
-                        for m in plan.maps)
+        _write_spooled(stack, sinks, paths, settings, options, follow_links)
+        written = _written(plan, sinks, paths, meters, settings, material_name)
         # leaving the stack renames every temporary file over its target
-    return TextureSet(material_name, written), None, time.perf_counter() - t0
+    return written, None, time.perf_counter() - t0
 
 
 def _heights(plan: SetPlan) -> list:

@@ -16,11 +16,12 @@ import string
 from dataclasses import dataclass, field
 from typing import Callable, Optional, Sequence
 
-from matc.compiler import compile_paths
 from matc.diagnostics import MatcError, Outcome, diag
 from matc.display import display
-from matc.run.runs import ContextOptions, _scene, _sha256, plane_context, source_bitmaps
-from matc.system.atomic import guard_outputs, write_error
+from matc.imageio.files import map_role
+from matc.run.inputs import (ContextOptions, compile_source, guard_run, make_context, no_material, resolve_scene,
+                             sha256, shipped_files, source_bitmaps)
+from matc.system.atomic import write_error
 from matc.system.inputs import source_path
 
 PATTERN_FIELDS = ("material", "map")
@@ -153,110 +154,175 @@ def set_samples(plan, settings, paths: Optional[dict]):
     return dataclasses.replace(settings, samples=best.samples, sampling=best)
 
 
+@dataclass
+class SetLayout:
+    """Where a run's sets go: each material's maps, every file by (material,
+    map), each material's packages, and whether a name given whole follows
+    its symlink (a name made of a pattern's fields is matc's: a symlink found
+    there is replaced, not followed; matc-bake(1), FILES AND COLOUR)."""
+    maps_of: dict                       # material -> [map]
+    paths: Optional[dict]               # (material, map) -> file; None: to arrays
+    packaged: dict                      # material -> [(option, path)]
+    follow_maps: bool = True
+    follow_package: dict = field(default_factory=dict)
+
+    def outputs(self) -> list:
+        """Every file of the run, maps and packages of every material."""
+        return [*(self.paths or {}).values(), *(path for pkgs in self.packaged.values() for _, path in pkgs)]
+
+    def files_of(self, material: str) -> Optional[dict]:
+        if self.paths is None:
+            return None
+        return {m: self.paths[(material, m)] for m in self.maps_of[material]}
+
+
+def package_options(packages) -> tuple:
+    """``packages`` as (option, path) pairs: a mapping {"gltf": path, "mtlx":
+    path} (the library's spelling) or pairs of the command line's options."""
+    if isinstance(packages, dict):
+        bad = [k for k in packages if k not in ("gltf", "mtlx")]
+        if bad:
+            raise MatcError([diag("E901", f"unknown package kind '{display(str(bad[0]))}': gltf or mtlx")])
+        return tuple((f"--{kind}", path) for kind, path in packages.items() if path is not None)
+    return tuple(packages)
+
+
+def _check_request(maps: list, packages: tuple, map_options, settings) -> None:
+    """What is wrong with the request itself, before anything is read."""
+    from matc.engines.bands import check_settings
+    from matc.run.sampling import AUTO
+    from matc.run.set_baker import refuse_gl
+    if not maps and not packages:
+        raise MatcError([diag("E901", "no map to bake")])
+    bad = map_options.problems()
+    if bad:
+        raise MatcError([diag("E901", m) for m in bad])
+    check_settings(dataclasses.replace(settings, samples=1) if settings.samples == AUTO else settings)
+    refuse_gl(settings.engine)
+
+
+def set_layout(pattern: Optional[str], mats: list, maps: list, packages: tuple, side: str) -> SetLayout:
+    """The files of a run (E901 for a pattern that cannot name them)."""
+    from matc.backends.packages import usage, with_package_maps
+    kinds = [option for option, _ in packages]
+    maps_of = {m.name: list(with_package_maps(maps, kinds, _displaced(m, side))) for m in mats}
+    packaged = package_outputs(packages, [m.name for m in mats])
+    if packages and pattern is None:
+        raise usage("a package refers to the map files it is made of: bake them to files (-o)")
+    if pattern is None:
+        return SetLayout(maps_of, None, packaged)
+    paths = output_paths(pattern, [m.name for m in mats], list(dict.fromkeys(sum(maps_of.values(), []))))
+    return SetLayout(maps_of, paths, packaged, follow_maps=not pattern_fields(pattern),
+                     follow_package={option: not pattern_fields(name) for option, name in packages})
+
+
+def _check_outputs(layout: SetLayout, mats: list, settings, map_options, read: list) -> None:
+    """Every file of the run refused together, before any pixel: each map's
+    encoding, its directory, and what each package would refuse."""
+    from matc.backends.packages import check_packages
+    from matc.run.set_baker import check_paths
+    if layout.paths is None:
+        return
+    check_paths(layout.paths, {m: map_role(m) for m in sum(layout.maps_of.values(), [])}, settings)
+    _directories_exist(layout.paths.values())
+    conventions = {"normal": {"matc:normal_convention": map_options.normal_convention}}
+    for m in mats:
+        if layout.packaged[m.name]:
+            check_packages(layout.packaged[m.name], layout.files_of(m.name), conventions, read)
+
+
+def _plans(mats: list, layout: SetLayout, settings, ctx, diags: list) -> Optional[list]:
+    """(material, its checked and tiled SetPlan) per material; None (the
+    diagnostics in ``diags``) when one reads what the context lacks."""
+    from matc.engines.evaluate import check_context
+    from matc.run.maps import plan_set
+    plans = []
+    for mat in mats:
+        plan = plan_set(mat, layout.maps_of[mat.name], settings.side, ctx)
+        missing: list = []
+        for root in plan.roots + ([plan.slope_root] if plan.slope_root is not None else []):
+            missing.extend(d for d in check_context(plan.material, "", settings.side, plan.context, root=root)
+                           if d not in missing)
+        if missing:
+            diags.extend(missing)
+            return None
+        diags.extend(plan.warnings)
+        if settings.tileable:
+            plan = tile_plan(plan, settings, diags)
+        plans.append((mat, plan))
+    return plans
+
+
+def _bake_plans(got: BakedSet, plans: list, layout: SetLayout, settings, map_options, sha: Optional[str],
+                progress) -> None:
+    """Each material's set baked in order (whole or not at all), then its packages."""
+    from matc.backends.packages import seam_note, write_package
+    from matc.run.sampling import AUTO
+    from matc.run.set_baker import bake_set_plan
+    written = []
+    for mat, plan in plans:
+        rows = (lambda done, total, name=mat.name: progress(name, done, total)) if progress else None
+        mine = layout.files_of(mat.name)
+        chosen = set_samples(plan, settings, mine) if settings.samples == AUTO else settings
+        if chosen is not settings:
+            got.sampling[mat.name] = chosen.sampling
+        ts, pixels, _ = bake_set_plan(plan, chosen, map_options, mine, material_name=mat.name,
+                                      source_sha256=sha, progress=rows, follow_links=layout.follow_maps)
+        if ts is None:
+            got.pixels[mat.name] = pixels
+            continue
+        written.append(ts)
+        for option, path in layout.packaged[mat.name]:
+            write_package(option, path, ts, follow_links=layout.follow_package[option])
+        note = seam_note(ts) if layout.packaged[mat.name] else None
+        if note is not None:
+            got.diagnostics.append(diag("N722", note))
+    got.sets = tuple(written)
+
+
 def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("color",),
              materials: Optional[Sequence[str]] = None, settings=None, map_options=None,
              context: Optional[ContextOptions] = None, normal: Optional[str] = None,
              view: Optional[str] = None, input_format: Optional[str] = None,
-             progress: Optional[Callable[[str, int, int], None]] = None, packages: Sequence = ()) -> BakedSet:
+             progress: Optional[Callable[[str, int, int], None]] = None, packages=()) -> BakedSet:
     """Bake the texture set ``maps`` (matc-bake(1), MAPS) of ``source``'s
     ``materials`` (None: every material) to the files ``pattern`` names
     ({material}, {map}) or, when ``pattern`` is None, to ``BakedSet.pixels``.
-    ``settings`` is a matc.engines.bands.BakeSettings (its output and
+    ``settings`` is a matc.engines.bands.BakeSettings (its label and
     shrink_constant are not used), ``map_options`` a matc.run.maps.MapOptions.
-    ``packages``: (option, path) pairs, ("--gltf", "a.gltf") or ("--mtlx",
-    "{material}.mtlx"), written of each material's set after it
-    (matc.backends.packages); the maps they are made of are baked too, and
-    everything they would refuse is refused before the first pixel."""
-    from matc.backends.packages import check_packages, seam_note, usage, with_package_maps, write_package
-    from matc.engines.bands import BakeSettings, check_settings
-    from matc.run.set_baker import ENGINE_NOTE, bake_set as bake_plan, check_paths, refuse_gl
-    from matc.engines.evaluate import check_context
-    from matc.run.maps import MapOptions, map_role, plan_set
+    ``packages``: {"gltf": "a.gltf", "mtlx": "{material}.mtlx"}, written of
+    each material's set after it (matc.backends.packages); the maps they are
+    made of are baked too, and everything they would refuse is refused before
+    the first pixel."""
+    from matc.engines.bands import BakeSettings
+    from matc.run.maps import MapOptions
+    from matc.run.set_baker import ENGINE_NOTE
     settings = settings or BakeSettings()
     map_options = map_options or MapOptions()
     options = context or ContextOptions()
-    maps = list(dict.fromkeys(maps))
-    packages = tuple(packages)
     got = BakedSet(engine=ENGINE_NOTE)
     try:
-        if not maps and not packages:
-            raise MatcError([diag("E901", "no map to bake")])
-        bad = map_options.problems()
-        if bad:
-            raise MatcError([diag("E901", m) for m in bad])
-        from matc.run.sampling import AUTO
-        auto = settings.samples == AUTO
-        check_settings(dataclasses.replace(settings, samples=1) if auto else settings)
-        refuse_gl(settings.engine)
-        sc = _scene(options)
-        res = compile_paths([source], kind=input_format, materials=list(materials) if materials else None,
-                            scene=sc, approx_error=options.approx_error)
-        got.diagnostics.extend(res.diagnostics)
-        got.imports = tuple(res.imports)
-        if res.program is None:
+        maps, packages = list(dict.fromkeys(maps)), package_options(packages)
+        _check_request(maps, packages, map_options, settings)
+        scene = resolve_scene(options)
+        compiled = compile_source(source, scene, options, input_format, got.diagnostics, materials)
+        if compiled is None:
             return got
-        mats = list(res.program.materials)
-        if not mats:
-            raise MatcError([diag("E901", f"{display(str(getattr(source, 'name', source)))} has no material "
-                                          f"to bake")])
-        kinds = [option for option, _ in packages]
-        maps_of = {m.name: list(with_package_maps(maps, kinds, _displaced(m, settings.side))) for m in mats}
-        packaged = package_outputs(packages, [m.name for m in mats])
-        if packages and pattern is None:
-            raise usage("a package refers to the map files it is made of: bake them to files (-o)")
-        inputs = [source_path(source), *options.files(), *got.imports]
-        outputs: list = []
-        if pattern is not None:
-            paths = output_paths(pattern, [m.name for m in mats], list(dict.fromkeys(sum(maps_of.values(), []))))
-            # every output of the run against every other, not one material's against its own
-            outputs = [*paths.values(), *(path for m in mats for _, path in packaged[m.name])]
-            guard_outputs(outputs, inputs)
-            check_paths(paths, {m: map_role(m) for m in sum(maps_of.values(), [])}, settings)
-            _directories_exist(paths.values())
-        conventions = {"normal": {"matc:normal_convention": map_options.normal_convention}}
-        for m in mats if packages else ():
-            check_packages(packaged[m.name], {k: paths[(m.name, k)] for k in maps_of[m.name]}, conventions, inputs)
+        got.imports = compiled.imports
+        if not compiled.materials:
+            raise no_material(source, "bake")
+        mats = compiled.materials
+        layout = set_layout(pattern, mats, maps, packages, settings.side)
         shipped = source_bitmaps(source, input_format, mats)
-        guard_outputs(outputs, [p for p in shipped.values() if isinstance(p, str)])
-        # a name made of a pattern's fields is matc's: a symlink found there is replaced, not
-        # followed (matc-bake(1), FILES AND COLOUR); a name given as it is follows its link
-        follow_maps = pattern is not None and not pattern_fields(pattern)
-        follow_package = {option: not pattern_fields(name) for option, name in packages}
-        ctx = plane_context(sc, options, shipped, normal, view)
-        plans = []
-        for mat in mats:
-            plan = plan_set(mat, maps_of[mat.name], settings.side, ctx)
-            missing = []
-            for root in plan.roots + ([plan.slope_root] if plan.slope_root is not None else []):
-                missing.extend(d for d in check_context(plan.material, "", settings.side, plan.context,
-                                                        root=root) if d not in missing)
-            if missing:
-                got.diagnostics.extend(missing)
-                return got
-            got.diagnostics.extend(plan.warnings)
-            if settings.tileable:
-                plan = tile_plan(plan, settings, got.diagnostics)
-            plans.append((mat, plan))
-        sha = _sha256(source) if pattern is not None else None
-        written = []
-        for mat, plan in plans:
-            rows = (lambda done, total, name=mat.name: progress(name, done, total)) if progress else None
-            mine = {m: paths[(mat.name, m)] for m in maps_of[mat.name]} if pattern is not None else None
-            chosen = set_samples(plan, settings, mine) if auto else settings
-            if auto:
-                got.sampling[mat.name] = chosen.sampling
-            ts, pixels, _ = bake_plan(plan, chosen, map_options, mine, material_name=mat.name,
-                                      source_sha256=sha, progress=rows, follow_links=follow_maps)
-            if ts is not None:
-                written.append(ts)
-                for option, path in packaged[mat.name]:
-                    write_package(option, path, ts, follow_links=follow_package[option])
-                note = seam_note(ts) if packaged[mat.name] else None
-                if note is not None:
-                    got.diagnostics.append(diag("N722", note))
-            else:
-                got.pixels[mat.name] = pixels
-        got.sets = tuple(written)
+        read = [*got.imports, *shipped_files(shipped)]
+        # every output of the run against every other, not one material's against its own
+        guard_run(layout.outputs(), [source], options, read)
+        _check_outputs(layout, mats, settings, map_options, [source_path(source), *options.files(), *read])
+        plans = _plans(mats, layout, settings, make_context(scene, options, shipped, normal=normal, view=view),
+                       got.diagnostics)
+        if plans is not None:
+            _bake_plans(got, plans, layout, settings, map_options, sha256(source) if pattern is not None else None,
+                        progress)
     except MatcError as e:
         got.diagnostics.extend(e.diagnostics)
     return got

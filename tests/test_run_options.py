@@ -1,0 +1,130 @@
+"""Every option of a run means the same in each command that takes it: ``matc
+bake``, ``bake --map`` (a texture set), ``matc preview`` and ``matc bench``
+(matc.run.inputs resolves the scene, the compile and the context once for all
+of them).  One table: an option, a material, and what each command must show.
+
+Divergences this table found (each fixed in matc.run.inputs):
+* ``--alternative`` over a scene's choice: only ``bake`` applied it before the
+  compile pruned by the scene, so ``bake --map`` and ``preview`` took the
+  scene's path;
+* ``--approx-error``: ``preview`` and ``bench`` had no such option, and the
+  library's preview, sheet and bench ignored ContextOptions.approx_error;
+* ``--alternative``: ``bench`` had no such option (it always ran both paths);
+* the output guard: ``preview -o`` could overwrite a bitmap the material ships
+  beside itself (bitmaps/N.png), which ``bake`` refused.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from cli_support import matc as run_matc
+
+ALT = "material m { output color(front: alternative(rgb(1, 0, 0), rgb(0, 0, 1))) }\n"
+LAYER = 'material m { output color(front: geometry("a", "a", "a")) }\n'
+LIT = "material m { output color(front: rgb(1, 0, 0) * light()) }\n"
+TIMED = 'material m { output color(front: rgb(1, 0, 0) * animation("t")) }\n'
+APPROX = 'material m {\n    u = geometry("map_u", "map_u", "map_u")\n    output color(front: clamp(sin(u * 6), 0, 1))\n}\n'
+SCENE_B = '{"alternative": "b"}'
+
+COMMANDS = ("bake", "set", "preview", "bench")
+
+
+def _args(command: str, tmp) -> list:
+    if command == "bake":
+        return ["bake", "m.mat", "-o", "out.exr", "--size", "4", "--samples", "1"]
+    if command == "set":
+        return ["bake", "m.mat", "--map", "color", "-o", "out_{map}.exr", "--size", "4", "--samples", "1"]
+    if command == "preview":
+        return ["preview", "m.mat", "-o", "out.exr", "--size", "16", "--samples", "1"]
+    return ["bench", "m.mat", "--sizes", "8", "--samples", "1", "--precision", "float32", "--memory", "off",
+            "--target", "8", "-f", "json"]
+
+
+def _pixel(command: str, tmp) -> np.ndarray:
+    """The colour the command made: a bake's first pixel, the preview's centre."""
+    import OpenImageIO as oiio
+    path = tmp / ("out_color.exr" if command == "set" else "out.exr")
+    px = oiio.ImageBuf(str(path)).get_pixels(oiio.FLOAT)
+    return px[px.shape[0] // 2, px.shape[1] // 2, :3] if command == "preview" else px[0, 0, :3]
+
+
+def run(command: str, tmp, material: str, *options: str, files: dict = {}):
+    (tmp / "m.mat").write_text(material)
+    for name, text in files.items():
+        (tmp / name).write_text(text)
+    return run_matc(*_args(command, tmp), *options, cwd=tmp, text=True)
+
+
+def _dominant(px) -> str:
+    return "black" if max(px) < 1e-6 else "rgb"[int(np.argmax(px))]
+
+
+# option -> (material, its arguments, extra files, what the pixels show, what bench's rows show)
+TABLE = {
+    "--alternative over the scene's choice": (ALT, ["--scene", "s.json", "--alternative", "a"], {"s.json": SCENE_B},
+                                              "r", {"a"}),
+    "--alternative without a scene": (ALT, ["--alternative", "b"], {}, "b", {"b"}),
+    "the scene's alternative": (ALT, ["--scene", "s.json"], {"s.json": SCENE_B}, "b", None),
+    "--light and --environment": (LIT, ["--light", "none", "--environment", "uniform:0,0,0"], {}, "black", None),
+    "--light": (LIT, ["--light", "directional:0,0,1:0,1,0", "--environment", "uniform:0,0,0"], {}, "black", None),
+    "--time": (TIMED, ["--time", "0"], {}, "black", None),
+}
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+@pytest.mark.parametrize("option", TABLE)
+def test_an_option_means_the_same_in_every_command(tmp_path, option, command):
+    material, options, files, shows, bench_paths = TABLE[option]
+    if command == "bench" and bench_paths is None:
+        pytest.skip("bench reports errors, not pixels: nothing of this option to see")
+    r = run(command, tmp_path, material, *options, files=files)
+    assert r.returncode == 0, r.stderr
+    if command == "bench":
+        assert {row["alternative"] for row in json.loads(r.stdout)["rows"]} == bench_paths
+    else:
+        assert _dominant(_pixel(command, tmp_path)) == shows
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_a_layer_option_gives_every_command_what_it_reads(tmp_path, command):
+    lacking = run(command, tmp_path, LAYER)
+    assert lacking.returncode == 1 and "[E700]" in lacking.stderr
+    given = run(command, tmp_path, LAYER, "--layer", "a=0.25")
+    assert given.returncode == 0, given.stderr
+    if command != "bench":
+        assert _pixel(command, tmp_path) == pytest.approx([0.25] * 3, abs=1e-3)
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_approx_error_reaches_every_compile(tmp_path, command):
+    r = run(command, tmp_path, APPROX, "--approx-error", "1/2")
+    assert r.returncode == 0, r.stderr
+    assert "(target 0.5) [N121]" in r.stderr
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_an_environment_image_nothing_can_use_is_refused_by_every_command(tmp_path, command):
+    import OpenImageIO as oiio
+    env = np.ones((5, 7, 3), dtype=np.float32)          # not latitude-longitude (2:1)
+    oiio.ImageBuf(env).write(str(tmp_path / "env.exr"))
+    r = run(command, tmp_path, LIT, "--environment", "image:env.exr")
+    assert r.returncode == 2 and "[E703]" in r.stderr and "env.exr" in r.stderr
+
+
+@pytest.mark.parametrize("command", ("bake", "set", "preview"))
+def test_no_command_writes_over_a_bitmap_the_material_ships(tmp_path, command):
+    import OpenImageIO as oiio
+    (tmp_path / "bitmaps").mkdir()
+    shipped = tmp_path / "bitmaps" / "4.exr"
+    oiio.ImageBuf(np.full((2, 2, 3), 0.5, dtype=np.float32)).write(str(shipped))
+    before = shipped.read_bytes()
+    (tmp_path / "m.mat").write_text('material m { output color(texture(4, geometry("map_u", "map_v"))) }\n')
+    out = ["-o", "bitmaps/4.exr"] if command != "set" else ["-o", "bitmaps/4.exr", "--map", "color"]
+    args = {"bake": ["bake", "m.mat", "--size", "4"], "set": ["bake", "m.mat", "--size", "4"],
+            "preview": ["preview", "m.mat", "--size", "16"]}[command]
+    r = run_matc(*args, *out, cwd=tmp_path, text=True)
+    assert r.returncode == 2 and "[E900]" in r.stderr, r.stderr
+    assert shipped.read_bytes() == before
