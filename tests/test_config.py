@@ -150,6 +150,19 @@ def test_import_path_is_relative_to_the_configuration(tmp_path):
     assert codes(api.lint(str(f))) == []
 
 
+def test_an_editor_following_an_import_takes_the_files_import_path(tmp_path):
+    # the front end reads no configuration: the language server asks project.config for the import path
+    from matc.frontend.loader import resolve_import
+    from matc.project.config import import_path_for
+    lib = write(tmp_path / "shared" / "lib.mat", "fn half(x) = x * 0.5\n")
+    f = write(tmp_path / "proj" / "a.mat", 'import "lib.mat"\n')
+    assert import_path_for(str(f)) == () and resolve_import("lib.mat", str(f))[0] is None
+    write(tmp_path / "proj" / "matc.toml", 'import-path = ["../shared"]\n')
+    assert resolve_import("lib.mat", str(f), import_path_for(str(f)))[0].samefile(lib)
+    write(tmp_path / "proj" / "matc.toml", 'import-path = "../shared"\n')      # broken: lint says E902
+    assert import_path_for(str(f)) == ()
+
+
 def test_compile_takes_the_import_path_too(tmp_path):
     write(tmp_path / "shared" / "lib.mat", "fn half(x) = x * 0.5\n")
     f = write(tmp_path / "proj" / "a.mat", 'import "lib.mat"\nmaterial m {\n    output color(front: half(rgb(1, 1, 1)))\n}\n')
