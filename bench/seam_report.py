@@ -27,7 +27,7 @@ STDLIB = ROOT / "stdlib_materials"
 
 
 def _bake(path: Path, label: str, size: int, tileable: bool):
-    settings = BakeSettings(output=label, width=size, height=size, engine="numpy", tileable=tileable)
+    settings = BakeSettings(label=label, width=size, height=size, engine="numpy", tileable=tileable)
     return api.bake_texture(str(path), None, settings=settings)     # with the bitmaps the stdlib ships
 
 

@@ -3,27 +3,24 @@
 The library API (matc.api) is reachable from here, loaded on first use so
 that ``import matc`` stays cheap: ``matc.compile``, ``matc.lint``,
 ``matc.fmt``, ``matc.import_``, ``matc.bake_texture``, ``matc.bake_set``, ``matc.render_preview``,
-``matc.render_sheet``, ``matc.bench``, ``matc.Source``, ``matc.ContextOptions``, ``matc.BakeSettings``,
-``matc.MapOptions``, ``matc.exit_status``.
+``matc.render_sheet``, ``matc.bench``, ``matc.exit_status``, and every type matc.api exports
+(``matc.Source``, ``matc.ContextOptions``, ``matc.BakeSettings``, ``matc.MapOptions``, ...).
 (fmt, bake_texture and render_preview are verbs, as the commands are.)"""
 __version__ = "0.1.0"
 
 _API = ("compile", "lint", "fmt", "import_", "bake_texture", "bake_set", "render_preview", "render_sheet", "bench",
-        "Source",
-        "ContextOptions", "exit_status")
-#: Loaded only when asked for: the bake settings bring numpy.
-_RUNTIME = {"BakeSettings": "matc.engines.bands", "MapOptions": "matc.run.maps"}
+        "Source", "ContextOptions", "exit_status", "BakeSettings", "MapOptions", "PreviewSettings")
 
 
 def __getattr__(name):
-    if name in _API:
+    # the functions above and every type matc.api exports (capitalised, so that
+    # ``from matc import cli`` looks for a submodule without loading the API)
+    if name in _API or name[:1].isupper():
         from matc import api
-        return getattr(api, name)
-    if name in _RUNTIME:
-        import importlib
-        return getattr(importlib.import_module(_RUNTIME[name]), name)
+        if name in api.__all__:
+            return getattr(api, name)
     raise AttributeError(f"module 'matc' has no attribute {name!r}")
 
 
 def __dir__():
-    return sorted([*globals(), *_API, *_RUNTIME])
+    return sorted([*globals(), *_API])

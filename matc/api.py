@@ -18,6 +18,15 @@ nor OpenImageIO; bake_texture, render_preview and bench load them when called.
     render_preview(source, out)   -> Previewed  a lit sphere              matc preview
     render_sheet(sources, out)    -> Sheeted    a library's contact sheet matc preview --sheet
     bench(source, sizes=...)      -> Benched    speed against accuracy    matc bench
+
+What the runs take and give, all exported here: ContextOptions (the scene and
+the options over it), BakeSettings (label, side, size, samples, precision,
+pixel_type, bits, compression, mipmap, engine, tileable), MapOptions (normal
+strength and convention, height range), PreviewSettings, TimeRange and
+DisplayTransform; BakeResult (a file a bake wrote), TextureSet and WrittenMap
+(a set's files), SamplingChoice (what --samples auto chose), Bench, BenchRow and
+Recommendation (what bench measured).  A set's packages are
+``packages={"gltf": path, "mtlx": path}``.
 """
 from __future__ import annotations
 
@@ -32,22 +41,43 @@ from matc.ir.fragments import Program
 
 __all__ = ["Source", "ContextOptions", "exit_status", "compile", "lint", "fmt", "import_", "bake_texture",
            "bake_set", "render_preview", "render_sheet", "bench", "Compiled", "Linted", "Formatted", "Imported",
-           "Baked", "BakedSet", "Previewed", "Sheeted", "Benched"]
+           "Baked", "BakedSet", "Previewed", "Sheeted", "Benched",
+           "BakeSettings", "MapOptions", "PreviewSettings", "TimeRange", "DisplayTransform",
+           "BakeResult", "TextureSet", "WrittenMap", "SamplingChoice", "Bench", "BenchRow", "Recommendation"]
 
 if TYPE_CHECKING:       # for readers and type checkers; at run time see __getattr__
     from matc.readers.importer import Imported, import_source as import_
-    from matc.run.runs import (Baked, Benched, ContextOptions, Previewed, Sheeted, bake_texture, bench,
-                                     render_preview, render_sheet)
+    from matc.run.runs import Baked, Benched, Previewed, Sheeted, bake_texture, bench, render_preview, render_sheet
     from matc.run.set_run import BakedSet, bake_set
+    from matc.run.inputs import ContextOptions
+    from matc.engines.bands import BakeResult, BakeSettings
+    from matc.run.maps import MapOptions
+    from matc.run.preview import PreviewSettings, TimeRange
+    from matc.imageio.tonemap import DisplayTransform
+    from matc.run.texture_set import TextureSet, WrittenMap
+    from matc.run.sampling import SamplingChoice
+    from matc.run.benchmark import Bench, Recommendation, Row as BenchRow
 
 #: Defined elsewhere and loaded on first use: ``matc lint`` never pays for
 #: the importer's or the renderer's imports.
 _ELSEWHERE = {"Imported": ("matc.readers.importer", "Imported"),
               "import_": ("matc.readers.importer", "import_source"),
-              **{n: ("matc.run.runs", n) for n in ("Baked", "Benched", "ContextOptions", "Previewed", "Sheeted",
-                                                          "bake_texture", "bench", "render_preview",
-                                                          "render_sheet")},
-              **{n: ("matc.run.set_run", n) for n in ("BakedSet", "bake_set")}}
+              **{n: ("matc.run.runs", n) for n in ("Baked", "Benched", "Previewed", "Sheeted", "bake_texture", "bench",
+                                                   "render_preview", "render_sheet")},
+              **{n: ("matc.run.set_run", n) for n in ("BakedSet", "bake_set")},
+              "ContextOptions": ("matc.run.inputs", "ContextOptions"),
+              "BakeSettings": ("matc.engines.bands", "BakeSettings"),
+              "BakeResult": ("matc.engines.bands", "BakeResult"),
+              "MapOptions": ("matc.run.maps", "MapOptions"),
+              "PreviewSettings": ("matc.run.preview", "PreviewSettings"),
+              "TimeRange": ("matc.run.preview", "TimeRange"),
+              "DisplayTransform": ("matc.imageio.tonemap", "DisplayTransform"),
+              "TextureSet": ("matc.run.texture_set", "TextureSet"),
+              "WrittenMap": ("matc.run.texture_set", "WrittenMap"),
+              "SamplingChoice": ("matc.run.sampling", "SamplingChoice"),
+              "Bench": ("matc.run.benchmark", "Bench"),
+              "BenchRow": ("matc.run.benchmark", "Row"),
+              "Recommendation": ("matc.run.benchmark", "Recommendation")}
 
 
 def __getattr__(name):

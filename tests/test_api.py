@@ -64,6 +64,31 @@ def test_unknown_names_are_attribute_errors():
     assert "compile" in dir(matc)
 
 
+def test_everything_the_runs_take_and_give_is_exported():
+    import dataclasses
+    from matc import api
+    for name in api.__all__:
+        assert getattr(api, name) is getattr(matc, name)
+    wanted = {"BakeSettings", "MapOptions", "PreviewSettings", "TimeRange", "DisplayTransform", "BakeResult",
+              "TextureSet", "WrittenMap", "SamplingChoice", "Bench", "BenchRow", "Recommendation", "ContextOptions"}
+    assert wanted <= set(api.__all__)
+    # the library's words, not the command line's: a label and a pixel type, not an "output" and a "format"
+    fields = {f.name for f in dataclasses.fields(matc.BakeSettings)}
+    assert {"label", "pixel_type"} <= fields and not fields & {"output", "format"}
+    assert "label" in {f.name for f in dataclasses.fields(matc.PreviewSettings)}
+
+
+def test_a_set_takes_its_packages_by_kind(tmp_path):
+    src = 'material m { output color(front: rgb(1, 0, 0))\n output displacement(front: geometry("map_u", "", "")) }\n'
+    res = matc.bake_set(matc.Source(src, "m.mat"), str(tmp_path / "m_{map}.png"), maps=["albedo"],
+                        settings=matc.BakeSettings(width=4, height=4, samples=1),
+                        packages={"gltf": str(tmp_path / "m.gltf")})
+    assert res.ok, res.diagnostics
+    assert (tmp_path / "m.gltf").is_file() and (tmp_path / "m_normal.png").is_file()
+    bad = matc.bake_set(matc.Source(src, "m.mat"), str(tmp_path / "m_{map}.png"), packages={"usd": "m.usd"})
+    assert [d.code for d in bad.diagnostics] == ["E901"] and "usd" in bad.diagnostics[0].message
+
+
 # --------------------------------------------------------------------------- exit classes and the rule
 
 
@@ -245,8 +270,7 @@ def test_bake_problems_carry_their_exit_class(tmp_path):
 
 
 def test_preview_pixels():
-    from matc.run.preview import PreviewSettings
-    res = matc.render_preview(matc.Source(RED, "red.mat"), settings=PreviewSettings(size=8, samples=1))
+    res = matc.render_preview(matc.Source(RED, "red.mat"), settings=matc.PreviewSettings(size=8, samples=1))
     assert res.ok and res.pixels.shape == (8, 8, 3)
 
 

@@ -81,7 +81,7 @@ def test_exr_file_channels_compression_and_metadata(tmp_path):
 
 def test_float_exr_is_exact_and_output_is_deterministic(tmp_path):
     a, b = tmp_path / "a.exr", tmp_path / "b.exr"
-    s = BakeSettings(width=16, height=16, format="float")
+    s = BakeSettings(width=16, height=16, pixel_type="float")
     bake_to_file(mat(), s, str(a))
     bake_to_file(mat(), s, str(b))
     assert a.read_bytes() == b.read_bytes()
@@ -91,12 +91,12 @@ def test_float_exr_is_exact_and_output_is_deterministic(tmp_path):
 
 def test_displacement_is_one_height_channel(tmp_path):
     out = tmp_path / "d.exr"
-    bake_to_file(mat(), BakeSettings(output="displacement", width=8, height=8, format="float"), str(out))
+    bake_to_file(mat(), BakeSettings(label="displacement", width=8, height=8, pixel_type="float"), str(out))
     spec, px = read(out)
     assert tuple(spec.channelnames) == ("Y",)
-    rgb = bake_array(mat(), BakeSettings(output="color", width=8, height=8))
+    rgb = bake_array(mat(), BakeSettings(label="color", width=8, height=8))
     m = mat()
-    col = bake_array(m, BakeSettings(output="displacement", width=8, height=8))
+    col = bake_array(m, BakeSettings(label="displacement", width=8, height=8))
     assert col.shape == (8, 8, 1) and np.array_equal(px, col)
     assert rgb.shape == (8, 8, 3)
 
@@ -150,7 +150,7 @@ def test_unknown_engine_and_bad_settings_are_usage_errors():
     with pytest.raises(MatcError) as e:
         bake.get_engine("nosuch")
     assert e.value.diagnostics[0].code == "E901" and "numpy" in e.value.diagnostics[0].message
-    for s in (BakeSettings(width=0), BakeSettings(format="int"), BakeSettings(samples=3)):
+    for s in (BakeSettings(width=0), BakeSettings(pixel_type="int"), BakeSettings(samples=3)):
         with pytest.raises(MatcError):
             bake.check_settings(s)
     with pytest.raises(MatcError):
@@ -243,7 +243,7 @@ def test_every_stdlib_material_bakes_or_names_what_it_needs(path, tmp_path):
             if missing:
                 assert all(d.code == "E700" and "--bitmap" in d.message for d in missing)
                 continue
-            px = bake_array(m, BakeSettings(output=label, width=8, height=8, samples=4))
+            px = bake_array(m, BakeSettings(label=label, width=8, height=8, samples=4))
             assert px.shape[:2] == (8, 8) and not np.isnan(px).any()
 
 

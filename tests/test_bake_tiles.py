@@ -30,7 +30,7 @@ def material():
     ("displacement", "front", 4, "float32")])
 def test_tiles_give_the_pixels_of_one_evaluation(monkeypatch, output, side, samples, precision):
     m = material()
-    s = BakeSettings(width=37, height=5, samples=samples, output=output, side=side, precision=precision)
+    s = BakeSettings(width=37, height=5, samples=samples, label=output, side=side, precision=precision)
     whole = bake_array(m, s)            # 37 x samples points a row: one evaluation per band
     calls = []
     real = bake.evaluate_roots

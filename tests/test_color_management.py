@@ -160,7 +160,7 @@ def resolved(name: str) -> str:
 def bake(tmp_path, name, output="color", **kw):
     (m,) = load_source(open(MARBLE).read(), MARBLE).materials
     out = tmp_path / name
-    bake_to_file(m, BakeSettings(output=output, width=16, height=16, **kw), str(out))
+    bake_to_file(m, BakeSettings(label=output, width=16, height=16, **kw), str(out))
     return out
 
 
@@ -193,7 +193,7 @@ def test_data_png_holds_the_linear_values(tmp_path):
     got = inp.read_image(0, 0, 0, 1, "uint16").astype(np.float64)
     inp.close()
     (m,) = load_source(open(MARBLE).read(), MARBLE).materials
-    want = bake_array(m, BakeSettings(output="displacement", width=16, height=16)).astype(np.float64)
+    want = bake_array(m, BakeSettings(label="displacement", width=16, height=16)).astype(np.float64)
     assert np.array_equal(got, np.floor(np.clip(want, 0, 1) * 65535 + 0.5))
 
 

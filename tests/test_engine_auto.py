@@ -97,7 +97,7 @@ def test_auto_never_uses_a_context_of_another_thread():
 def test_gl_and_numpy_bake_the_same_bits_in_any_bands(samples, output):
     gl_or_skip()
     m = material()
-    s = BakeSettings(width=53, height=37, samples=samples, output=output)
+    s = BakeSettings(width=53, height=37, samples=samples, label=output)
     want = bake_array(m, s)
     for band_points in (None, 53 * samples * 5, 1):      # the engine's own, 5 rows, 1 row
         got = bake_array(m, BakeSettings(**{**s.to_json(), "engine": "auto"}), band_points=band_points)
@@ -190,7 +190,7 @@ def test_a_bitmap_past_the_texture_size_limit_bakes_with_numpy_and_says_so(tmp_p
         bake_array(m, BakeSettings(width=8, height=8, engine="gl"), ctx)
     assert "the bitmap of node 3 is 20x3, larger than the OpenGL driver's texture size limit of 16x16" \
         in e.value.diagnostics[0].message
-    r = bake_to_file(m, BakeSettings(width=300, height=300, engine="auto", format="float"),
+    r = bake_to_file(m, BakeSettings(width=300, height=300, engine="auto", pixel_type="float"),
                      str(tmp_path / "p.exr"), ctx)
     assert r.engine == "numpy" and "texture size limit" in r.note and r.note.endswith("baked with numpy instead")
     _, px = read(tmp_path / "p.exr")
@@ -222,12 +222,12 @@ def test_stdlib_bakes_with_auto_as_with_numpy():
 def test_the_file_names_the_engine_that_baked_it(tmp_path, monkeypatch):
     m = material()
     out = tmp_path / "m.exr"
-    r = bake_to_file(m, BakeSettings(width=16, height=8, engine="auto", format="float"), str(out))
+    r = bake_to_file(m, BakeSettings(width=16, height=8, engine="auto", pixel_type="float"), str(out))
     spec, px = read(out)
     assert json.loads(spec.get_string_attribute("matc:settings"))["engine"] == "auto"
     assert spec.get_string_attribute("matc:engine").split(" ")[0] == r.engine
     monkeypatch.setenv("MATC_GL", "off")
-    r2 = bake_to_file(m, BakeSettings(width=16, height=8, engine="auto", format="float"), str(out))
+    r2 = bake_to_file(m, BakeSettings(width=16, height=8, engine="auto", pixel_type="float"), str(out))
     spec2, px2 = read(out)
     assert r2.engine == "numpy" and spec2.get_string_attribute("matc:engine") == "numpy"
     assert np.array_equal(bits(px), bits(px2))

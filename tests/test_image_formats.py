@@ -86,7 +86,7 @@ def test_sixteen_bit_png_height_has_many_levels_where_eight_bit_has_four(tmp_pat
     counts = {}
     for bits in (8, 16):
         out = tmp_path / f"h{bits}.png"
-        bake_to_file(marble(), BakeSettings(output="displacement", width=128, height=128, bits=bits), str(out))
+        bake_to_file(marble(), BakeSettings(label="displacement", width=128, height=128, bits=bits), str(out))
         spec, px, _, _ = read(out)
         assert str(spec.format) == f"uint{bits}" and spec.nchannels == 1
         counts[bits] = len(np.unique(px))
@@ -95,7 +95,7 @@ def test_sixteen_bit_png_height_has_many_levels_where_eight_bit_has_four(tmp_pat
 
 def test_sixteen_bit_values_are_the_rounded_linear_height(tmp_path):
     out = tmp_path / "h.tif"
-    s = BakeSettings(output="displacement", width=16, height=16)
+    s = BakeSettings(label="displacement", width=16, height=16)
     bake_to_file(marble(), s, str(out))
     inp = oiio.ImageInput.open(str(out))
     got = inp.read_image(0, 0, 0, 1, "uint16")
@@ -228,7 +228,7 @@ def test_a_manifest_format_applies_to_the_files_that_have_one():
     for out, want in (("a.png", None), ("a.exr", "float"), ("a.tif", "float"), ("a.jpg", None)):
         t = Target(out, "m.mat", None, "color", 8, 8, (("format", "float"),))
         settings, _ = bake_request(t, ROOT)
-        assert settings.format == want
+        assert settings.pixel_type == want
         assert ("--pixel-type float" in bake_command(t)) == (want is not None)
 
 
@@ -252,7 +252,7 @@ def box_levels(px):
 @pytest.mark.parametrize("name, size", [("o.tx", (37, 21)), ("o.exr", (20, 9)), ("p.tx", (130, 70))])
 def test_a_texture_is_written_in_bands_with_box_filtered_levels(tmp_path, name, size):
     out = tmp_path / name
-    s = BakeSettings(width=size[0], height=size[1], format="float", mipmap=True)
+    s = BakeSettings(width=size[0], height=size[1], pixel_type="float", mipmap=True)
     bake_to_file(marble(), s, str(out), band_points=size[0] * 3)        # bands of 3 rows: no strip is whole
     top = bake_array(marble(), s)
     want = box_levels(top.astype(np.float64))
@@ -301,7 +301,7 @@ def test_openimageio_texture_system_reads_the_levels(tmp_path, name):
     consumers use it): a footprint of the whole image reads the 1 x 1 level,
     the image's mean; a tiny one reads level 0."""
     out = tmp_path / name
-    s = BakeSettings(width=64, height=64, format="float", mipmap=True)
+    s = BakeSettings(width=64, height=64, pixel_type="float", mipmap=True)
     bake_to_file(marble(), s, str(out))
     top = bake_array(marble(), s)
     ts = oiio.TextureSystem(shared=False)

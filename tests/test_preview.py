@@ -205,7 +205,7 @@ def test_errors_are_diagnostics(tmp_path):
         pv.render(m, pv.PreviewSettings(size=8))
     assert [d.code for d in e.value.diagnostics] == ["E700"]
     with pytest.raises(MatcError) as e:
-        pv.render(m, pv.PreviewSettings(size=8, output="audio"))
+        pv.render(m, pv.PreviewSettings(size=8, label="audio"))
     assert e.value.diagnostics[0].code == "E701"
     with pytest.raises(MatcError) as e:
         pv.PreviewSettings(size=0, samples=2).check()

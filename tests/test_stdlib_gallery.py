@@ -89,7 +89,7 @@ def test_bakes_without_options_and_covers_the_plane(path):
     bottom third)."""
     (m,) = compile_paths([str(path)]).program.materials
     for label in sorted({o.label for _, o in m.outputs()}):
-        res = matc.bake_texture(str(path), settings=BakeSettings(output=label, width=64, height=64, samples=1))
+        res = matc.bake_texture(str(path), settings=BakeSettings(label=label, width=64, height=64, samples=1))
         assert res.ok, [f"{d.code} {d.message}" for d in res.diagnostics]
         px = res.pixels
         assert px.shape[:2] == (64, 64) and np.isfinite(px).all()

@@ -40,10 +40,10 @@ def bake_request(target: Target, root: str):
     from matc.imageio.files import pixel_type_for
     from matc.run.runs import ContextOptions
     o = dict(target.options)
-    settings = BakeSettings(output=target.map, side=o.get("side", "front"), width=target.width,
+    settings = BakeSettings(label=target.map, side=o.get("side", "front"), width=target.width,
                             height=target.height, samples=o.get("samples", "auto"),
                             precision=o.get("precision", "float32"),
-                            format=pixel_type_for(target.out, o.get("format")),     # EXR's, not PNG's
+                            pixel_type=pixel_type_for(target.out, o.get("format")),     # EXR's, not PNG's
                             engine=o.get("engine", "auto"), shrink_constant=o.get("shrink_constant", False))
     env = o.get("environment")
     if env and env.startswith("image:"):

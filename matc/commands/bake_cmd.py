@@ -127,15 +127,10 @@ def command(file, out, materials, label, maps, normal_strength, normal_conventio
     from matc.engines.bands import BakeSettings
     width, height = size
     label_given = click.get_current_context().get_parameter_source("label") != click.core.ParameterSource.DEFAULT
-    packages = [(option, path) for option, path in (("--gltf", gltf), ("--mtlx", mtlx)) if path is not None]
-    if (maps or packages) and (label_given or shrink_constant):
-        what = "--map bakes a texture set" if maps else f"{packages[0][0]} packages a texture set"
-        raise click.UsageError(f"{what}; {'--label' if label_given else '--shrink-constant'}"
-                               " is for a single output (bake a label as --map LABEL)")
-    if not maps and not packages and len(materials) > 1:
-        raise click.UsageError("several --material need --map (a texture set with {material} in -o)")
-    settings = BakeSettings(output=label, side=side, width=width, height=height, samples=samples,
-                            precision=precision, format=fmt, bits=int(bits) if bits else None,
+    packages = {kind: path for kind, path in (("gltf", gltf), ("mtlx", mtlx)) if path is not None}
+    _refuse_mixed(maps, packages, label_given, shrink_constant, materials)
+    settings = BakeSettings(label=label, side=side, width=width, height=height, samples=samples,
+                            precision=precision, pixel_type=fmt, bits=int(bits) if bits else None,
                             compression=compression, mipmap=mipmap, engine=engine, shrink_constant=shrink_constant,
                             tileable=tileable)
     options = api.ContextOptions(scene=scene, layers=layers, bitmaps=bitmaps, lights=lights,
@@ -144,9 +139,8 @@ def command(file, out, materials, label, maps, normal_strength, normal_conventio
     bar = _Progress(not quiet and sys.stderr.isatty(), f"{width}x{height}")
     try:
         if maps or packages:
-            from matc.run.maps import MapOptions
-            mopts = MapOptions(normal_strength=normal_strength, normal_convention=normal_convention,
-                               height_range=height_range)
+            mopts = api.MapOptions(normal_strength=normal_strength, normal_convention=normal_convention,
+                                   height_range=height_range)
             res = api.bake_set(file, out, maps=maps, materials=materials or None, settings=settings,
                                map_options=mopts, context=options, normal=normal, view=view,
                                input_format=input_kind(input_format), progress=bar, packages=packages)
@@ -158,29 +152,50 @@ def command(file, out, materials, label, maps, normal_strength, normal_conventio
         bar.end()
     show(res.diagnostics, color, Severity.WARNING if quiet else Severity.NOTE)
     if maps or packages:
-        if not quiet and res.ok:
-            for name, choice in res.sampling.items():
-                click.echo(f"matc bake: {display(name)}: {choice.describe()}", err=True)
-        if report == "json" and res.ok:
-            click.echo(_json([_set_json(ts) for ts in res.sets], res.engine))
-        raise SystemExit(res.exit_status())
+        _report_sets(res, report, quiet)
+    else:
+        _report_one(res, settings, report, quiet)
+    raise SystemExit(res.exit_status())
+
+
+def _refuse_mixed(maps, packages: dict, label_given: bool, shrink_constant: bool, materials) -> None:
+    """A usage error for options of a single bake given with a set's, or the reverse."""
+    if (maps or packages) and (label_given or shrink_constant):
+        what = "--map bakes a texture set" if maps else f"--{next(iter(packages))} packages a texture set"
+        raise click.UsageError(f"{what}; {'--label' if label_given else '--shrink-constant'}"
+                               " is for a single output (bake a label as --map LABEL)")
+    if not maps and not packages and len(materials) > 1:
+        raise click.UsageError("several --material need --map (a texture set with {material} in -o)")
+
+
+def _report_sets(res, report: str, quiet: bool) -> None:
+    if not quiet and res.ok:
+        for name, choice in res.sampling.items():
+            click.echo(f"matc bake: {display(name)}: {choice.describe()}", err=True)
+    if report == "json" and res.ok:
+        click.echo(_json([_set_json(ts) for ts in res.sets], res.engine))
+
+
+def _report_one(res, settings, report: str, quiet: bool) -> None:
+    """Notes on a single bake (its samples, its engine, a constant bake) and its JSON."""
     if res.sampling is not None and not quiet and res.result is not None:
         click.echo(f"matc bake: {res.sampling.describe()}", err=True)
     baked = res.result
-    if baked is not None and baked.note and not quiet:
+    if baked is None:
+        return
+    if baked.note and not quiet:
         click.echo(f"matc bake: {baked.note}", err=True)
-    if baked is not None and report == "json":
-        one = {"material": res.material, "maps": [{"map": settings.output, "path": baked.path,
-                                                   "role": "data" if settings.output == "displacement" else "color",
+    if report == "json":
+        one = {"material": res.material, "maps": [{"map": settings.label, "path": baked.path,
+                                                   "role": "data" if settings.label == "displacement" else "color",
                                                    "width": baked.width, "height": baked.height,
                                                    "channels": list(baked.channels), "metadata": {}}]}
         click.echo(_json([one], baked.engine))
-    if baked is not None and baked.constant is not None and not quiet:
+    if baked.constant is not None and not quiet:
         vals = ", ".join(f"{v:.9g}" for v in baked.constant)
-        what = "written as 1x1" if (baked.width, baked.height) == (1, 1) and (width, height) != (1, 1) \
+        what = "written as 1x1" if (baked.width, baked.height) == (1, 1) and (settings.width, settings.height) != (1, 1) \
             else "--shrink-constant writes it as 1x1"
         click.echo(f"matc bake: the bake is constant ({vals}); {what}", err=True)
-    raise SystemExit(res.exit_status())
 
 
 def _set_json(ts) -> dict:

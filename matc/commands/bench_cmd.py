@@ -100,7 +100,7 @@ def command(file, material, label, side, sizes, samples_, precisions, repeat, me
 
     try:
         res = api.bench(file, material=material, context=options, input_format=input_kind(input_format),
-                        progress=progress, output=label, side=side, sizes=size_list, samples=sample_list,
+                        progress=progress, label=label, side=side, sizes=size_list, samples=sample_list,
                         precisions=list(precisions) or None, repeat=repeat, memory=memory, target=target,
                         target_kind="png" if target_format == "png16" else target_format,
                         target_bits=16 if target_format == "png16" else None)

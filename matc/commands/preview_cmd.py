@@ -86,7 +86,7 @@ def command(files, out, sheet, columns, material, label, size, samples, precisio
     usage = _usage(files, out, sheet, animate, columns)
     if usage:
         raise click.UsageError(usage)
-    settings = PreviewSettings(size=size[0], height=size[1], samples=samples, output=label, precision=precision,
+    settings = PreviewSettings(size=size[0], height=size[1], samples=samples, label=label, precision=precision,
                                cutaway=cutaway, display=DisplayTransform(ocio_config, display_, view, exposure),
                                animate=TimeRange(animate[0], animate[1], frames) if animate else None)
     options = api.ContextOptions(scene=scene, layers=layers, bitmaps=bitmaps, lights=lights, environment=environment,

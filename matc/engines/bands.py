@@ -67,13 +67,15 @@ PRECISIONS = {"float32": np.float32, "float64": np.float64}
 
 @dataclass(frozen=True)
 class BakeSettings:
-    output: str = "color"
+    """How to bake: which label and side, at what size and sampling, into
+    which pixels, on which engine."""
+    label: str = "color"            # the output label baked ("displacement": a one-channel height)
     side: str = "front"
     width: int = 1024
     height: int = 1024
     samples: int = 1
     precision: str = "float32"
-    format: Optional[str] = None    # pixel type: half or float (None: the file kind's default)
+    pixel_type: Optional[str] = None    # float files: half or float (None: the file kind's default)
     bits: Optional[int] = None      # integer files (PNG, TIFF): 8 or 16 (None: the kind's default)
     compression: Optional[str] = None   # None: the kind's default (image_files.COMPRESSIONS)
     mipmap: bool = False            # a tiled, mip-mapped texture (.exr; .tx always is)
@@ -89,16 +91,19 @@ class BakeSettings:
     @property
     def role(self) -> str:
         """The map's role (image_files.ROLES): a height is data, linear in every file."""
-        return map_role(self.output)
+        return map_role(self.label)
 
     @property
     def channels(self) -> tuple[str, ...]:
-        return ("Y",) if self.output == "displacement" else ("R", "G", "B")
+        return ("Y",) if self.label == "displacement" else ("R", "G", "B")
 
     def to_json(self) -> dict:
+        """The settings as a file's matc:settings records them: the keys are the
+        command line's of version 1 (output: the label, format: the pixel type),
+        so files and build records read the same as before the rename."""
         d = dataclasses.asdict(self)
         del d["sampling"]               # its own attribute, matc:samples_auto
-        return d
+        return {("output" if k == "label" else "format" if k == "pixel_type" else k): v for k, v in d.items()}
 
 
 @dataclass(frozen=True)
@@ -179,7 +184,7 @@ def numpy_engine(material: Material, settings: BakeSettings, context: BakeContex
     BAND_POINTS points, each on its own, so the same pixels come out."""
     pts = plane_points(settings.width, settings.height, context=context, samples=settings.samples,
                        rows=rows, side=settings.side, dtype=settings.dtype)
-    root = output_root(material, settings.output, settings.side)
+    root = output_root(material, settings.label, settings.side)
     return box_filter(evaluate_tiled(material, [root], settings, context, pts)[0], settings, rows)
 
 
@@ -251,8 +256,8 @@ def check_settings(settings: BakeSettings) -> None:
     bad = image_size_problems(settings.width, settings.height, settings.samples)
     if settings.precision not in PRECISIONS:
         bad.append(f"precision must be float32 or float64, not '{settings.precision}'")
-    if settings.format is not None and settings.format not in FORMATS:
-        bad.append(f"format must be half or float, not '{settings.format}'")
+    if settings.pixel_type is not None and settings.pixel_type not in FORMATS:
+        bad.append(f"format must be half or float, not '{settings.pixel_type}'")
     if settings.side not in ("front", "back"):
         bad.append(f"side must be front or back, not '{settings.side}'")
     if bad:
@@ -266,7 +271,7 @@ def band_rows(settings: BakeSettings, band_points: int = BAND_POINTS) -> int:
 
 def to_channels(rgb: np.ndarray, settings: BakeSettings) -> np.ndarray:
     """(rows, W, 3) colour -> the file's channels (displacement: one height)."""
-    if settings.output != "displacement":
+    if settings.label != "displacement":
         return rgb
     with np.errstate(all="ignore"):
         dt = rgb.dtype.type
@@ -460,7 +465,7 @@ class _Constancy:
 
 def encoding_of(settings: BakeSettings, kind: str) -> Encoding:
     """The encoding of a ``kind`` file of this bake (image_files.choose_encoding)."""
-    return choose_encoding(kind, settings.role, bits=settings.bits, pixel_type=settings.format,
+    return choose_encoding(kind, settings.role, bits=settings.bits, pixel_type=settings.pixel_type,
                            compression=settings.compression, mipmap=settings.mipmap)
 
 

@@ -474,7 +474,7 @@ class _ComputeBands:
         from matc.backends.glsl import LOCAL_SIZE, emit_glsl
         from matc.ir.fragments import Program
 
-        res = emit_glsl(Program((material,)), form="compute", material=material.name, output=settings.output,
+        res = emit_glsl(Program((material,)), form="compute", material=material.name, output=settings.label,
                         side=settings.side, context=context)
         info = res.interface["compute"]
         self.shader = _shader(_banded(res.source, info["image"]["name"], info["function"]), None)[1]
@@ -552,7 +552,7 @@ class _PointBands:
 
     def __init__(self, material, settings, context):
         self.settings, self.context = settings, context
-        self.shader = _PointsShader(material, settings.output, settings.side, context)
+        self.shader = _PointsShader(material, settings.label, settings.side, context)
         self.description = f"points form, {gl_context().info.get('GL_RENDERER', '?')}"
 
     def __call__(self, rows):

@@ -70,7 +70,7 @@ class Row:
 @dataclass(frozen=True)
 class Bench:
     material: str
-    output: str
+    label: str                   # the output label benched
     side: str
     alternatives: tuple          # the paths benchmarked: ("a",) or ("a", "b")
     rows: tuple = field(default_factory=tuple)
@@ -109,13 +109,13 @@ class Recommendation:
                 "line": self.line()}
 
 
-def recommend(material: Material, context: BakeContext, *, output: str, side: str, width: int, height: int,
+def recommend(material: Material, context: BakeContext, *, label: str, side: str, width: int, height: int,
               kind: str = "png", bits: Optional[int] = None) -> Recommendation:
     """What a bake to a ``kind`` file at ``width`` x ``height`` should use (see
     Recommendation)."""
     from matc.run import sampling
     from matc.engines.bands import resolve_engine
-    st = BakeSettings(output=output, side=side, width=width, height=height, precision="float32")
+    st = BakeSettings(label=label, side=side, width=width, height=height, precision="float32")
     check_settings(st)
     enc = sampling.encoding_for(kind, bits, role=st.role)
     choice = sampling.choose_samples(material, st, context, enc)
@@ -128,7 +128,7 @@ def recommend(material: Material, context: BakeContext, *, output: str, side: st
     else:
         steps = 0.0
     precision = "float32" if steps < 0.5 else "float64"
-    engine, passed = resolve_engine(BakeSettings(output=output, side=side, width=width, height=height, samples=n,
+    engine, passed = resolve_engine(BakeSettings(label=label, side=side, width=width, height=height, samples=n,
                                                  precision=precision, engine="auto"), material)
     why = "what auto takes here" if not passed else "auto passes over " + "; ".join(passed)
     return Recommendation(width, height, enc.target, choice, precision, steps, engine, why)
@@ -191,7 +191,7 @@ def _traced(material, settings, context):
 MEMORY = ("separate", "inline", "off")
 
 
-def run_bench(material: Material, context: Optional[BakeContext] = None, *, output: str = "color",
+def run_bench(material: Material, context: Optional[BakeContext] = None, *, label: str = "color",
               side: str = "front", sizes: Sequence = SIZES, samples: Sequence[int] = SAMPLES,
               precisions: Sequence[str] = PRECISIONS, alternatives: Optional[Sequence[str]] = None,
               repeat: int = 1, memory: str = "separate", progress=None,
@@ -211,16 +211,16 @@ def run_bench(material: Material, context: Optional[BakeContext] = None, *, outp
         if p not in PRECISIONS:
             raise MatcError([diag("E901", f"precision must be float32 or float64, not '{p}'")])
     if alternatives is None:
-        alternatives = ("a", "b") if uses_alternative(material, output, side, context) else ("a",)
+        alternatives = ("a", "b") if uses_alternative(material, label, side, context) else ("a",)
     for (w, h) in sizes:
         for n in list(samples) + [REFERENCE[1]]:
-            check_settings(BakeSettings(output=output, side=side, width=w, height=h, samples=n))
+            check_settings(BakeSettings(label=label, side=side, width=w, height=h, samples=n))
     rows = []
     ref_p, ref_n = REFERENCE
     for (w, h) in sizes:
         def bake(precision, n, alt):
             ctx = context.replace(alternative=alt, alternatives={})
-            st = BakeSettings(output=output, side=side, width=w, height=h, samples=n, precision=precision)
+            st = BakeSettings(label=label, side=side, width=w, height=h, samples=n, precision=precision)
             if progress:
                 progress(f"{w}x{h} {precision} {n} sample{'s' if n != 1 else ''} path {alt}")
             if memory == "inline":
@@ -243,9 +243,9 @@ def run_bench(material: Material, context: Optional[BakeContext] = None, *, outp
     if target is not None:
         if progress:
             progress(f"choosing settings for {target[0]}x{target[1]}")
-        advice = recommend(material, context.replace(alternative=alternatives[0], alternatives={}), output=output,
+        advice = recommend(material, context.replace(alternative=alternatives[0], alternatives={}), label=label,
                            side=side, width=target[0], height=target[1], kind=target_kind, bits=target_bits)
-    return Bench(material.name, output, side, tuple(alternatives), tuple(rows), memory, advice)
+    return Bench(material.name, label, side, tuple(alternatives), tuple(rows), memory, advice)
 
 
 # --------------------------------------------------------------------------- reports
@@ -268,7 +268,7 @@ def to_json(bench: Bench, file: Optional[str] = None) -> dict:
         rows.append(d)
     return {
         "format": "matc-bench", "version": 1, "file": file, "material": bench.material,
-        "output": bench.output, "side": bench.side, "alternatives": list(bench.alternatives),
+        "output": bench.label, "side": bench.side, "alternatives": list(bench.alternatives),
         "reference": {"precision": REFERENCE[0], "samples": REFERENCE[1], "alternative": bench.alternatives[0]},
         "memory": bench.memory,
         "memory_unit": "MiB, tracemalloc peak above the start of the bake",
@@ -291,7 +291,7 @@ def format_table(bench: Bench, file: Optional[str] = None) -> str:
     """The human table: one line per bake, the reference last in each size."""
     from matc.display import display, display_path
     # Names come from the input (a JSON or VML file may put anything in them).
-    head = (f"matc bench: {display(bench.material)} ({display(bench.output)}, {bench.side})"
+    head = (f"matc bench: {display(bench.material)} ({display(bench.label)}, {bench.side})"
             + (f" from {display_path(file)}" if file else "")
             + f"; reference: {REFERENCE[0]}, {REFERENCE[1]} samples, path {bench.alternatives[0]}\n")
     cols = ("size", "path", "precision", "samples", "time ms", "Mpt/s", "peak MiB", "max abs err", "PSNR dB")

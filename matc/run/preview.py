@@ -122,7 +122,7 @@ class TimeRange:
 class PreviewSettings:
     size: int = 256                  # the width, and the height unless height is given
     samples: int = 4
-    output: str = "color"
+    label: str = "color"             # the output label shown
     precision: str = "float32"
     cutaway: str = "auto"
     height: Optional[int] = None
@@ -321,18 +321,18 @@ def _prepared(material: Material, settings: PreviewSettings, context: Optional[B
     from matc.engines.evaluate import check_context, environment_problems
     settings.check()
     context = preview_context(context)
-    has_front, has_back = sides(material, settings.output)
+    has_front, has_back = sides(material, settings.label)
     if not (has_front or has_back):
-        raise MatcError([diag("E701", f"output '{settings.output}' of material '{material.name}' has neither "
+        raise MatcError([diag("E701", f"output '{settings.label}' of material '{material.name}' has neither "
                                       f"a front nor a back: there is nothing to preview", material.span)])
     cut = settings.cutaway == "always" or (settings.cutaway == "auto" and has_front and has_back)
     prepared = {}
     diags = []
     for side, has in (("front", has_front), ("back", has_back)):
         if has:
-            m, swapped = see_backdrop(material, settings.output, side, context)
+            m, swapped = see_backdrop(material, settings.label, side, context)
             extra = {f"layer:{_layer_name(fid)}": None for fid in swapped}
-            diags += check_context(m, settings.output, side, context, extra)
+            diags += check_context(m, settings.label, side, context, extra)
             prepared[side] = (m, swapped)
     diags += [d for d in environment_problems(context) if d not in diags]
     if diags:
@@ -366,7 +366,7 @@ def render(material: Material, settings: PreviewSettings = PreviewSettings(),
                 pts = surface_points(x[sel], y[sel], side, dt)
                 for fid, frag in swapped.items():
                     pts[f"layer:{_layer_name(fid)}"] = behind(frag, pts, side, context).astype(dt)
-                col[sel] = evaluate(m, settings.output, side, points=pts, context=context, dtype=dt)
+                col[sel] = evaluate(m, settings.label, side, points=pts, context=context, dtype=dt)
             px = sample_mean(col.reshape(y1 - y0, size, k2, 3), 2, col.dtype)
             out[y0:y1] = np.where(np.isnan(px).any(axis=2, keepdims=True), np.asarray(NAN_COLOR), px)
     return out

@@ -63,7 +63,7 @@ def tile_context(material, settings, context, diags: list):
     W721 for what was adjusted go into ``diags``."""
     from matc.passes.tiling import analyse_tiling
     from matc.engines.evaluate import output_root
-    found = analyse_tiling(material, output_root(material, settings.output, settings.side), settings.side,
+    found = analyse_tiling(material, output_root(material, settings.label, settings.side), settings.side,
                            context)
     diags.extend(found.diagnostics)
     return context.replace(noise_tiling=found.noise)
@@ -115,7 +115,7 @@ def _checked_job(got: Baked, mat, settings, ctx, out: Optional[str]) -> Optional
     kind = file_kind(out) if out is not None else None
     if kind is not None:
         encoding_of(settings, kind)             # a format/option combination that makes no sense
-    missing = check_context(mat, settings.output, settings.side, ctx)
+    missing = check_context(mat, settings.label, settings.side, ctx)
     if missing:
         got.diagnostics.extend(missing)
         return None
@@ -131,7 +131,7 @@ def choose_samples(material, settings, context, kind: Optional[str]):
     """``settings`` with samples chosen by measurement for a file of ``kind``
     (matc.run.sampling; None: a bake to memory)."""
     from matc.run import sampling
-    enc = sampling.encoding_for(kind, settings.bits, role=settings.role, pixel_type=settings.format)
+    enc = sampling.encoding_for(kind, settings.bits, role=settings.role, pixel_type=settings.pixel_type)
     choice = sampling.choose_samples(material, settings, context, enc)
     return dataclasses.replace(settings, samples=choice.samples, sampling=choice)
 
@@ -249,7 +249,7 @@ def bench(source, *, material: Optional[str] = None, context: Optional[ContextOp
           **grid) -> Benched:
     """Bake ``source``'s material over a grid of settings and compare each
     bake with a float64, 64-sample reference: ``grid`` holds the keywords of
-    matc.run.benchmark.run_bench (output, side, sizes, samples, precisions,
+    matc.run.benchmark.run_bench (label, side, sizes, samples, precisions,
     repeat, memory; None keeps its default).  The grid takes both paths of
     the alternatives the output reads, unless ``context.alternative`` (or the
     scene) chooses one, as it does for a bake.  ``progress(material, text)``
@@ -268,7 +268,7 @@ def bench(source, *, material: Optional[str] = None, context: Optional[ContextOp
         ctx = make_context(scene, options, source_bitmaps(source, input_format, [mat]))
         from matc.run.benchmark import run_bench
         from matc.engines.evaluate import check_context
-        missing = check_context(mat, grid.get("output", "color"), grid.get("side", "front"), ctx)
+        missing = check_context(mat, grid.get("label", "color"), grid.get("side", "front"), ctx)
         if missing:
             got.diagnostics.extend(missing)
             return got

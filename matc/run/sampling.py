@@ -148,7 +148,7 @@ def probe(material, settings, context, samples: int, pixels, root: Optional[int]
         pts = plane_points(settings.width, settings.height, context=context, samples=samples, side=settings.side,
                            dtype=settings.dtype, pixels=(cols[a:a + step], rows[a:a + step]))
         if root is None:
-            vals = evaluate(material, settings.output, settings.side, points=pts, context=context,
+            vals = evaluate(material, settings.label, settings.side, points=pts, context=context,
                             dtype=settings.dtype)
         else:
             vals = evaluate_roots(material, [root], points=pts, context=context, dtype=settings.dtype)[0]
@@ -178,7 +178,7 @@ def choose_samples(material, settings, context, encoding: Encoding, root: Option
     ignored; the rest of ``settings`` is the bake's.  ``root``: measure that
     fragment (a map of a texture set) instead of the settings' output."""
     from matc.engines.evaluate import constant_values, output_root
-    fid = output_root(material, settings.output, settings.side) if root is None else root
+    fid = output_root(material, settings.label, settings.side) if root is None else root
     if fid in constant_values(material):
         return SamplingChoice(1, 0.0, 0.0, encoding.target, REFERENCE_SAMPLES, 0, True, ((1, 0.0),))
     from matc.engines.evaluate import image_size_problems

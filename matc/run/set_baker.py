@@ -134,7 +134,7 @@ def set_bands(plan: SetPlan, settings: BakeSettings, options: MapOptions, *, thr
     band = functools.partial(set_band, plan, settings, options)     # pickles: band workers take it too
     # bake_bands hands an engine's band through unchanged for a colour bake: here a dict of maps
     started = StartedEngine(ENGINE, ENGINE_NOTE, band, True, BAND_POINTS, [], process_safe=True)
-    return bake_bands(plan.material, dataclasses.replace(settings, output="color"), plan.context,
+    return bake_bands(plan.material, dataclasses.replace(settings, label="color"), plan.context,
                       threads=threads, started=started)
 
 
@@ -222,7 +222,7 @@ def map_encoding(path: str, role: str, settings: BakeSettings, height: bool = Fa
     height map not told otherwise is 16-bit in PNG and TIFF and float in EXR:
     an 8-bit height bands, and engines displace by it."""
     kind = file_kind(path)
-    bits, pixel_type = settings.bits, settings.format
+    bits, pixel_type = settings.bits, settings.pixel_type
     if height and bits is None and pixel_type is None and not settings.mipmap:
         if kind in ("png", "tif"):
             bits = 16
@@ -258,7 +258,7 @@ def _sinks(plan: SetPlan, settings: BakeSettings, options: MapOptions, to_arrays
     sinks: dict = {}
     for m in plan.maps:
         # matc:settings names the map as a single bake names its label
-        meta = metadata(plan.material, dataclasses.replace(settings, output=m.name), plan.context, source_sha256,
+        meta = metadata(plan.material, dataclasses.replace(settings, label=m.name), plan.context, source_sha256,
                         ENGINE_NOTE)
         meta.update({"matc:map": m.name, "matc:role": m.role})
         if plan.tiles is not None:

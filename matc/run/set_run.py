@@ -147,7 +147,7 @@ def set_samples(plan, settings, paths: Optional[dict]):
     for m in plan.maps:
         kind = file_kind(paths[m.name]) if paths is not None else None
         root = plan.slope_root if m.kind == "normal" else m.root
-        enc = sampling.encoding_for(kind, settings.bits, role=m.role, pixel_type=settings.format)
+        enc = sampling.encoding_for(kind, settings.bits, role=m.role, pixel_type=settings.pixel_type)
         c = sampling.choose_samples(plan.material, settings, plan.context, enc, root=root)
         if best is None or (c.samples, c.error_steps) > (best.samples, best.error_steps):
             best = c
