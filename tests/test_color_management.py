@@ -22,8 +22,8 @@ from matc.frontend.loader import load_source
 from matc.ir import fragments as ir
 from matc.ir.graph import same_graph
 from matc.passes import run_pipeline
-from matc.runtime.bake import BakeSettings, bake_array, bake_to_file
-from matc.runtime.image_files import REC709_CHROMATICITIES
+from matc.engines.bands import BakeSettings, bake_array, bake_to_file
+from matc.imageio.files import REC709_CHROMATICITIES
 from matc.srgb import hex_levels, hex_to_linear, srgb_encode
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -160,7 +160,7 @@ def resolved(name: str) -> str:
 def bake(tmp_path, name, output="color", **kw):
     (m,) = load_source(open(MARBLE).read(), MARBLE).materials
     out = tmp_path / name
-    bake_to_file(m, BakeSettings(output=output, width=16, height=16, **kw), str(out))
+    bake_to_file(m, BakeSettings(label=output, width=16, height=16, **kw), str(out))
     return out
 
 
@@ -193,7 +193,7 @@ def test_data_png_holds_the_linear_values(tmp_path):
     got = inp.read_image(0, 0, 0, 1, "uint16").astype(np.float64)
     inp.close()
     (m,) = load_source(open(MARBLE).read(), MARBLE).materials
-    want = bake_array(m, BakeSettings(output="displacement", width=16, height=16)).astype(np.float64)
+    want = bake_array(m, BakeSettings(label="displacement", width=16, height=16)).astype(np.float64)
     assert np.array_equal(got, np.floor(np.clip(want, 0, 1) * 65535 + 0.5))
 
 
@@ -300,7 +300,7 @@ def test_lod_fallback_looks_like_its_texture_from_afar(tmp_path):
     sRGB it is #c2bdb6, and path B still looks like path A from afar."""
     from matc.compiler import compile_paths
     from matc.ir.context import BakeContext
-    from matc.runtime.render import source_bitmaps
+    from matc.run.runs import source_bitmaps
     lod = os.path.join(ROOT, "stdlib_materials", "lod.mat")
     (m,) = compile_paths([lod]).program.materials
     bitmaps = source_bitmaps(lod, None, [m])

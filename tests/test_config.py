@@ -150,6 +150,19 @@ def test_import_path_is_relative_to_the_configuration(tmp_path):
     assert codes(api.lint(str(f))) == []
 
 
+def test_an_editor_following_an_import_takes_the_files_import_path(tmp_path):
+    # the front end reads no configuration: the language server asks project.config for the import path
+    from matc.frontend.loader import resolve_import
+    from matc.project.config import import_path_for
+    lib = write(tmp_path / "shared" / "lib.mat", "fn half(x) = x * 0.5\n")
+    f = write(tmp_path / "proj" / "a.mat", 'import "lib.mat"\n')
+    assert import_path_for(str(f)) == () and resolve_import("lib.mat", str(f))[0] is None
+    write(tmp_path / "proj" / "matc.toml", 'import-path = ["../shared"]\n')
+    assert resolve_import("lib.mat", str(f), import_path_for(str(f)))[0].samefile(lib)
+    write(tmp_path / "proj" / "matc.toml", 'import-path = "../shared"\n')      # broken: lint says E902
+    assert import_path_for(str(f)) == ()
+
+
 def test_compile_takes_the_import_path_too(tmp_path):
     write(tmp_path / "shared" / "lib.mat", "fn half(x) = x * 0.5\n")
     f = write(tmp_path / "proj" / "a.mat", 'import "lib.mat"\nmaterial m {\n    output color(front: half(rgb(1, 1, 1)))\n}\n')
@@ -288,7 +301,7 @@ def _project(tmp_path: Path) -> Path:
 def _every_entry_point(f: Path):
     """What lint, compile, bake and the language server make of ``f``."""
     from matc.lsp.lint_worker import lint as lsp_lint      # what the server's lint processes run
-    from matc.runtime.bake import BakeSettings
+    from matc.engines.bands import BakeSettings
     text = f.read_text()
     baked = api.bake_texture(str(f), settings=BakeSettings(width=2, height=2))
     return (codes(api.lint(str(f))), codes(api.lint(api.Source(text, str(f)))),

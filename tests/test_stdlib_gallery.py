@@ -16,9 +16,9 @@ import pytest
 import matc
 from matc.compiler import compile_paths
 from matc.ir import fragments as ir
-from matc.runtime.bake import BakeSettings
-from matc.runtime.default_bitmaps import bitmap_nodes, default_bitmaps
-from matc.runtime.seam import seam
+from matc.engines.bands import BakeSettings
+from matc.run.default_bitmaps import bitmap_nodes, default_bitmaps
+from matc.run.seam import seam
 
 ROOT = Path(__file__).resolve().parent.parent
 STDLIB = ROOT / "stdlib_materials"
@@ -89,7 +89,7 @@ def test_bakes_without_options_and_covers_the_plane(path):
     bottom third)."""
     (m,) = compile_paths([str(path)]).program.materials
     for label in sorted({o.label for _, o in m.outputs()}):
-        res = matc.bake_texture(str(path), settings=BakeSettings(output=label, width=64, height=64, samples=1))
+        res = matc.bake_texture(str(path), settings=BakeSettings(label=label, width=64, height=64, samples=1))
         assert res.ok, [f"{d.code} {d.message}" for d in res.diagnostics]
         px = res.pixels
         assert px.shape[:2] == (64, 64) and np.isfinite(px).all()
@@ -165,7 +165,7 @@ def test_a_bitmaps_folder_beside_any_material_is_read(tmp_path):
 
 def test_bitmap_option_and_scene_win_over_a_shipped_bitmap(tmp_path):
     other = tmp_path / "grey.png"
-    from matc.runtime.preview import write_image
+    from matc.run.preview import write_image
     write_image(np.full((2, 2, 3), 0.5), str(other))
     res = matc.bake_texture(str(STDLIB / "checker.mat"), settings=SMALL,
                             context=matc.ContextOptions(bitmaps=[f"4={other}"]))

@@ -59,7 +59,7 @@ AXES = ("sources", "materials", "maps", "sizes", "formats")
 CHOICES = {"precision": ("float32", "float64"), "format": ("half", "float"), "side": ("front", "back"),
            "alternative": ("a", "b"), "normal_convention": ("opengl", "directx"),
            "height_range": ("normalized", "absolute")}
-#: The maps only a texture set makes (matc.runtime.maps.DEFINED_MAPS but
+#: The maps only a texture set makes (matc.run.maps.DEFINED_MAPS but
 #: color, which a target bakes as its label, byte for byte as before).
 SET_MAPS = ("albedo", "normal", "height", "reflection")
 #: A target's package keys -> the file names each may have (matc bake --gltf, --mtlx).
@@ -375,7 +375,7 @@ def _expand_one(spec: dict, i: int, root: str, default_out: Optional[str], out_s
         else:
             sizes.append(wh)
     formats = _strings(spec, "formats", ["png"] if "gltf" in packages else ["exr"], bad, i)
-    from matc.runtime.image_files import KINDS
+    from matc.imageio.files import KINDS
     known = [ext[1:] for ext in KINDS]
     for f in formats:
         if f not in known:
@@ -466,7 +466,7 @@ def source_materials(source: str) -> Optional[list]:
     what a package is made of); None when it cannot be read or has errors
     (baking it then says what they are)."""
     from matc.diagnostics import has_errors
-    from matc.system.inputs import read_input
+    from matc.readers.dispatch import read_input
     got = read_input(source)
     return None if has_errors(got.diagnostics) and not got.materials else list(got.materials)
 

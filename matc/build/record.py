@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
-from matc import __version__
+from matc.version import __version__
 from matc.build.manifest import Target, in_root
 
 FORMAT = 1
@@ -52,7 +52,7 @@ def settings_key(target: Target) -> str:
 
 def bake_command(target: Target) -> str:
     """The ``matc bake`` command that writes the same file (for people)."""
-    from matc.runtime.image_files import pixel_type_for
+    from matc.imageio.files import pixel_type_for
     o = dict(target.options)
     if target.is_set:           # -o the maps' pattern, as matc.build.run passes it
         pattern = target.pattern.replace("{", "{{").replace("}", "}}").replace("{{map}}", "{map}")

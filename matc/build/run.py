@@ -3,7 +3,7 @@ target into the run layer's request (the settings, the context, the map
 options, the packages, as ``matc bake`` would pass them) and returns what the
 build keeps of the result.  Every other module of matc.build speaks only of
 targets, so the run layer can move and change its signatures behind this
-module alone.  (The distributed build's band evaluation, matc.runtime.bake's
+module alone.  (The distributed build's band evaluation, matc.engines.bands's
 engines, is below the run layer and is called from matc.build.distributed.)
 """
 from __future__ import annotations
@@ -27,15 +27,15 @@ class Ran:
 
 def bake_request(target: Target, root: str):
     """(BakeSettings, ContextOptions) of ``target``, paths made absolute."""
-    from matc.runtime.bake import BakeSettings
-    from matc.runtime.image_files import pixel_type_for
-    from matc.runtime.render import ContextOptions
+    from matc.engines.bands import BakeSettings
+    from matc.imageio.files import pixel_type_for
+    from matc.run.runs import ContextOptions
     o = dict(target.options)
     first_map = target.set_maps[0][1] if target.set_maps else target.out
-    settings = BakeSettings(output=target.map if not target.is_set else "color", side=o.get("side", "front"),
+    settings = BakeSettings(label=target.map if not target.is_set else "color", side=o.get("side", "front"),
                             width=target.width, height=target.height, samples=o.get("samples", "auto"),
                             precision=o.get("precision", "float32"),
-                            format=pixel_type_for(first_map, o.get("format")),     # EXR's, not PNG's
+                            pixel_type=pixel_type_for(first_map, o.get("format")),     # EXR's, not PNG's
                             engine=o.get("engine", "auto"), shrink_constant=o.get("shrink_constant", False),
                             tileable=o.get("tileable", False))
     env = o.get("environment")
@@ -72,21 +72,21 @@ def run_bake(target: Target, root: str, *, place: Optional[Callable[[str], str]]
     if not target.is_set:
         out = place(in_root(root, target.out))
         if prepare:
-            from matc.runtime.render import prepare_bake
+            from matc.run.runs import prepare_bake
             got, job = prepare_bake(source, out, settings=settings, material=target.material, context=context)
             return Ran(got.exit_status() or 1 if job is None else 0, got.diagnostics, got.imports,
                        got.shipped_bitmaps, job)
         res = api.bake_texture(source, out, settings=settings, material=target.material, context=context,
                                follow_links=False)
         return Ran(res.exit_status(), res.diagnostics, res.imports, res.shipped_bitmaps)
-    from matc.runtime.maps import MapOptions
+    from matc.run.maps import MapOptions
     o = dict(target.options)
     map_options = MapOptions(normal_strength=o.get("normal_strength", 1.0),
                              normal_convention=o.get("normal_convention", "opengl"),
                              height_range=o.get("height_range", "normalized"))
     # the maps' pattern: the target's own {map}, everything else as it is
     pattern = _escaped(place(in_root(root, target.pattern))).replace("{{map}}", "{map}")
-    packages = [(f"--{kind}", _escaped(place(in_root(root, path)))) for kind, path in target.packages]
+    packages = {kind: _escaped(place(in_root(root, path))) for kind, path in target.packages}
     res = api.bake_set(source, pattern, maps=[m for m, _ in target.set_maps],
                        materials=[target.material] if target.material else None, settings=settings,
                        map_options=map_options, context=context, packages=packages)
@@ -100,8 +100,8 @@ def _set_bitmaps(res, source: str, target: Target) -> tuple:
     shipped = getattr(res, "shipped_bitmaps", None)
     if shipped is not None:
         return tuple(shipped)
-    from matc.runtime.render import source_bitmaps
-    from matc.system.inputs import read_input
+    from matc.run.runs import source_bitmaps
+    from matc.readers.dispatch import read_input
     mats = [m for m in read_input(source).materials if target.material in (None, m.name)]
     return tuple(sorted(p for p in source_bitmaps(source, None, mats).values() if isinstance(p, str)))
 
@@ -114,7 +114,7 @@ def set_maps(wanted, kinds, material, side: str) -> tuple:
     displaced = False
     if material is not None:
         from matc.diagnostics import MatcError
-        from matc.runtime.evaluate import output_root
+        from matc.engines.evaluate import output_root
         try:
             output_root(material, "displacement", side)
             displaced = True

@@ -20,9 +20,9 @@ attributes: ``start(material, settings, context)`` returns the function of
 optional ``close()``; ``band_points``, the band size it prefers;
 ``unusable(settings)``, why it cannot bake ``settings`` here (None: it can).
 "numpy" is :func:`numpy_engine`, the reference.  A plug-in registers itself
-from its own module ``matc.runtime.engine_<name>`` (see matc.runtime.engines), which
+from its own module ``matc.engines.plugins.<name>`` (see matc.engines.registry), which
 :func:`get_engine` imports on demand (so ``--engine gl`` loads
-``matc/runtime/engine_gl.py``).  ``auto`` picks one (:func:`resolve_engine`): the
+``matc/engines/plugins/gl.py``).  ``auto`` picks one (:func:`resolve_engine`): the
 first of engines.AUTO_ORDER that can bake the settings, so gl where a GL
 driver answers and the bake is float32, numpy otherwise.
 
@@ -31,7 +31,7 @@ channel Y holding ``(R + G + B) / 3`` (the published text's distance,
 computed as ((R + G) + B) / 3 in the bake's precision).  How each file
 stores them, and the attributes it carries (``matc:source_sha256``,
 ``matc:material``, ``matc:version``, ``matc:settings``, ``matc:engine``, the
-colour space), is matc.runtime.image_files's to decide.
+colour space), is matc.imageio.files's to decide.
 """
 from __future__ import annotations
 
@@ -44,13 +44,13 @@ from typing import Callable, Iterator, Optional
 
 import numpy as np
 
-from matc.runtime import engines, workers
+from matc.engines import registry as engines, workers
 from matc.system.atomic import atomic_path
 from matc.ir.context import BakeContext
 from matc.diagnostics import MatcError, diag
 from matc.display import display
-from matc.runtime.image_files import Encoding, ImageWriter, choose_encoding, file_kind, metadata
-from matc.runtime.evaluate import evaluate_roots, image_size_problems, output_root, plane_points, sample_offsets
+from matc.imageio.files import BehindWriter, Encoding, ImageWriter, choose_encoding, file_kind, map_role, metadata
+from matc.engines.evaluate import evaluate_roots, image_size_problems, output_root, plane_points, sample_offsets
 from matc.ir.fragments import Material
 
 #: Surface points evaluated at once (a band is this many points, at least one row).
@@ -67,19 +67,21 @@ PRECISIONS = {"float32": np.float32, "float64": np.float64}
 
 @dataclass(frozen=True)
 class BakeSettings:
-    output: str = "color"
+    """How to bake: which label and side, at what size and sampling, into
+    which pixels, on which engine."""
+    label: str = "color"            # the output label baked ("displacement": a one-channel height)
     side: str = "front"
     width: int = 1024
     height: int = 1024
     samples: int = 1
     precision: str = "float32"
-    format: Optional[str] = None    # pixel type: half or float (None: the file kind's default)
+    pixel_type: Optional[str] = None    # float files: half or float (None: the file kind's default)
     bits: Optional[int] = None      # integer files (PNG, TIFF): 8 or 16 (None: the kind's default)
     compression: Optional[str] = None   # None: the kind's default (image_files.COMPRESSIONS)
     mipmap: bool = False            # a tiled, mip-mapped texture (.exr; .tx always is)
     engine: str = "numpy"
     shrink_constant: bool = False
-    sampling: Optional[object] = None   # matc.runtime.sampling.SamplingChoice when samples were chosen by auto
+    sampling: Optional[object] = None   # matc.run.sampling.SamplingChoice when samples were chosen by auto
     tileable: bool = False          # opposite edges meet: noise made periodic (matc.passes.tiling)
 
     @property
@@ -89,17 +91,19 @@ class BakeSettings:
     @property
     def role(self) -> str:
         """The map's role (image_files.ROLES): a height is data, linear in every file."""
-        from matc.runtime.maps import map_role
-        return map_role(self.output)
+        return map_role(self.label)
 
     @property
     def channels(self) -> tuple[str, ...]:
-        return ("Y",) if self.output == "displacement" else ("R", "G", "B")
+        return ("Y",) if self.label == "displacement" else ("R", "G", "B")
 
     def to_json(self) -> dict:
+        """The settings as a file's matc:settings records them: the keys are the
+        command line's of version 1 (output: the label, format: the pixel type),
+        so files and build records read the same as before the rename."""
         d = dataclasses.asdict(self)
         del d["sampling"]               # its own attribute, matc:samples_auto
-        return d
+        return {("output" if k == "label" else "format" if k == "pixel_type" else k): v for k, v in d.items()}
 
 
 @dataclass(frozen=True)
@@ -180,7 +184,7 @@ def numpy_engine(material: Material, settings: BakeSettings, context: BakeContex
     BAND_POINTS points, each on its own, so the same pixels come out."""
     pts = plane_points(settings.width, settings.height, context=context, samples=settings.samples,
                        rows=rows, side=settings.side, dtype=settings.dtype)
-    root = output_root(material, settings.output, settings.side)
+    root = output_root(material, settings.label, settings.side)
     return box_filter(evaluate_tiled(material, [root], settings, context, pts)[0], settings, rows)
 
 
@@ -252,8 +256,8 @@ def check_settings(settings: BakeSettings) -> None:
     bad = image_size_problems(settings.width, settings.height, settings.samples)
     if settings.precision not in PRECISIONS:
         bad.append(f"precision must be float32 or float64, not '{settings.precision}'")
-    if settings.format is not None and settings.format not in FORMATS:
-        bad.append(f"format must be half or float, not '{settings.format}'")
+    if settings.pixel_type is not None and settings.pixel_type not in FORMATS:
+        bad.append(f"format must be half or float, not '{settings.pixel_type}'")
     if settings.side not in ("front", "back"):
         bad.append(f"side must be front or back, not '{settings.side}'")
     if bad:
@@ -267,7 +271,7 @@ def band_rows(settings: BakeSettings, band_points: int = BAND_POINTS) -> int:
 
 def to_channels(rgb: np.ndarray, settings: BakeSettings) -> np.ndarray:
     """(rows, W, 3) colour -> the file's channels (displacement: one height)."""
-    if settings.output != "displacement":
+    if settings.label != "displacement":
         return rgb
     with np.errstate(all="ignore"):
         dt = rgb.dtype.type
@@ -297,7 +301,7 @@ class StartedEngine:
     thread_safe: bool
     band_points: int
     passed_over: list               # auto: "name: why" for each engine it did not take
-    process_safe: bool = False      # band pickles and runs in a band worker (matc.runtime.workers)
+    process_safe: bool = False      # band pickles and runs in a band worker (matc.engines.workers)
     note: str = ""                  # auto: why an engine failed to set up and numpy bakes instead
 
     def close(self):
@@ -399,7 +403,7 @@ def band_channels(band: Callable, settings: BakeSettings, rows: tuple[int, int])
 
 def _pooled(run: Callable, bands: list):
     """(first row, end row, pixels) of each band, baked by the band workers
-    (matc.runtime.workers) where they are running, or where the first band,
+    (matc.engines.workers) where they are running, or where the first band,
     baked here, says that the rest would take long enough to pay for
     starting them; in this process otherwise."""
     pool = workers.running()
@@ -461,58 +465,8 @@ class _Constancy:
 
 def encoding_of(settings: BakeSettings, kind: str) -> Encoding:
     """The encoding of a ``kind`` file of this bake (image_files.choose_encoding)."""
-    return choose_encoding(kind, settings.role, bits=settings.bits, pixel_type=settings.format,
+    return choose_encoding(kind, settings.role, bits=settings.bits, pixel_type=settings.pixel_type,
                            compression=settings.compression, mipmap=settings.mipmap)
-
-
-class _Behind:
-    """An ImageWriter fed from a thread of its own: bands are handed over in order
-    and written while the engine computes the next ones (the GL engine's
-    dispatch blocks the calling thread, so writing there would leave the
-    write's CPU time serial; OpenImageIO releases the GIL while it encodes).
-    At most ``depth`` bands wait, so memory stays bounded.  The writer's
-    error is raised on the calling thread, at the next band or at finish."""
-
-    def __init__(self, writer: ImageWriter, depth: int = 2):
-        import queue
-        import threading
-        self.writer = writer
-        self.waiting: queue.Queue = queue.Queue(maxsize=depth)
-        self.error: Optional[BaseException] = None
-        self.dropping = False           # abandoned: take bands off the queue, write none
-        self.thread = threading.Thread(target=self._drain, name="matc-write", daemon=True)
-        self.thread.start()
-
-    def _drain(self):
-        while True:
-            band = self.waiting.get()
-            if band is None:
-                return
-            if self.error is None and not self.dropping:
-                try:
-                    self.writer.write(*band)
-                except BaseException as e:      # handed to the calling thread
-                    self.error = e
-
-    def _raise(self):
-        if self.error is not None:
-            raise self.error
-
-    def write(self, y0: int, y1: int, px: np.ndarray):
-        self._raise()
-        self.waiting.put((y0, y1, px))
-
-    def finish(self):
-        """Wait until every band is written; raise the writer's error."""
-        self.waiting.put(None)
-        self.thread.join()
-        self._raise()
-
-    def abandon(self):
-        """Stop writing (the file is discarded) and wait for the thread."""
-        self.dropping = True
-        self.waiting.put(None)
-        self.thread.join()
 
 
 def bake_to_file(material: Material, settings: BakeSettings, path: str, context: Optional[BakeContext] = None,
@@ -549,7 +503,7 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
     try:
         with atomic_path(path, follow_links=follow_links) as tmp:
             w = ImageWriter(tmp, path, encoding, settings.channels, settings.width, settings.height, meta)
-            behind = _Behind(w)
+            behind = BehindWriter(w)
             try:
                 for y0, y1, px in computed:
                     const.add(px)

@@ -15,13 +15,23 @@ from typing import Optional
 
 import numpy as np
 
-from matc import __version__
+from matc.version import __version__
 from matc.diagnostics import MatcError, diag
 from matc.display import json_safe
 from matc.srgb import srgb_encode
 from matc.system.atomic import write_error
 
 ROLES = ("color", "data")
+
+#: The role of each map a set can hold: colour maps are sRGB-encoded in
+#: integer files, data maps linear everywhere.  Any other output label is a
+#: colour.  (Here, below the engines and the run layer, because both ask it.)
+MAP_ROLES = {"color": "color", "albedo": "color", "reflection": "data", "height": "data", "normal": "data",
+             "displacement": "data"}
+
+
+def map_role(name: str) -> str:
+    return MAP_ROLES.get(name, "color")
 
 #: extension -> file kind; ".tx" is OpenImageIO's tiled, mip-mapped TIFF texture.
 KINDS = {".exr": "exr", ".png": "png", ".tif": "tiff", ".tiff": "tiff", ".tx": "tx"}
@@ -51,7 +61,7 @@ class Encoding:
     role: str                       # "color" or "data" (ROLES)
     pixel_type: str                 # OpenImageIO's name: "uint8", "uint16", "half", "float"
     compression: Optional[str]      # None where the format has no choice (PNG)
-    mipmap: bool = False            # tiled and mip-mapped (matc.runtime.mip_writer)
+    mipmap: bool = False            # tiled and mip-mapped (matc.imageio.mip_writer)
 
     @property
     def integer(self) -> bool:
@@ -170,7 +180,7 @@ def image_spec(encoding: Encoding, channels: tuple, width: int, height: int, met
 class ImageWriter:
     """Scanlines into ``tmp`` (the temporary file); errors name ``path``, the
     output.  A mip-mapped file is written in bands too, its lower levels made
-    as the bands come (matc.runtime.mip_writer)."""
+    as the bands come (matc.imageio.mip_writer)."""
 
     def __init__(self, tmp: str, path: str, encoding: Encoding, channels: tuple, width: int, height: int,
                  meta: dict):
@@ -178,7 +188,7 @@ class ImageWriter:
         self.encoding, self.path, self.tmp = encoding, path, tmp
         self.spec = image_spec(encoding, channels, width, height, meta)
         if encoding.mipmap:
-            from matc.runtime.mip_writer import MipWriter
+            from matc.imageio.mip_writer import MipWriter
             self.out = MipWriter(tmp, path, self.spec, encoding.kind, encoding.pixel_type)
             return
         self.out = oiio.ImageOutput.create(tmp)
@@ -202,3 +212,53 @@ class ImageWriter:
     def abandon(self):
         """Close without checking: the file is being discarded."""
         self.out.abandon() if self.encoding.mipmap else self.out.close()
+
+
+class BehindWriter:
+    """An ImageWriter fed from a thread of its own: bands are handed over in order
+    and written while the engine computes the next ones (the GL engine's
+    dispatch blocks the calling thread, so writing there would leave the
+    write's CPU time serial; OpenImageIO releases the GIL while it encodes).
+    At most ``depth`` bands wait, so memory stays bounded.  The writer's
+    error is raised on the calling thread, at the next band or at finish."""
+
+    def __init__(self, writer: ImageWriter, depth: int = 2):
+        import queue
+        import threading
+        self.writer = writer
+        self.waiting = queue.Queue(maxsize=depth)
+        self.error: Optional[BaseException] = None
+        self.dropping = False           # abandoned: take bands off the queue, write none
+        self.thread = threading.Thread(target=self._drain, name="matc-write", daemon=True)
+        self.thread.start()
+
+    def _drain(self):
+        while True:
+            band = self.waiting.get()
+            if band is None:
+                return
+            if self.error is None and not self.dropping:
+                try:
+                    self.writer.write(*band)
+                except BaseException as e:      # handed to the calling thread
+                    self.error = e
+
+    def _raise(self):
+        if self.error is not None:
+            raise self.error
+
+    def write(self, y0: int, y1: int, px: np.ndarray):
+        self._raise()
+        self.waiting.put((y0, y1, px))
+
+    def finish(self):
+        """Wait until every band is written; raise the writer's error."""
+        self.waiting.put(None)
+        self.thread.join()
+        self._raise()
+
+    def abandon(self):
+        """Stop writing (the file is discarded) and wait for the thread."""
+        self.dropping = True
+        self.waiting.put(None)
+        self.thread.join()

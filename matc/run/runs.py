@@ -1,0 +1,281 @@
+"""Bake, preview and bench runs, from a source to pixels or a file: the one
+code path behind ``matc bake``, ``matc preview``, ``matc bench`` and their
+library calls (matc.api).
+
+A run compiles its source, picks one material, builds the bake context that
+the options describe on top of the scene file's, checks that the material
+reads nothing the context lacks, and only then bakes.  Nothing here prints
+or exits: every problem is a diagnostic in the result (see
+matc.diagnostics.exit_status for what it makes the exit status).
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Callable, Optional, Sequence
+
+from matc.diagnostics import MatcError, Outcome
+from matc.run.inputs import (ContextOptions, choose_material, compile_source, guard_run, make_context,
+                             resolve_scene, sha256, shipped_files, source_bitmaps)
+
+
+@dataclass
+class Baked(Outcome):
+    diagnostics: list = field(default_factory=list)
+    material: Optional[str] = None      # the material baked
+    result: Optional[object] = None     # matc.engines.bands.BakeResult, when written to a file
+    pixels: Optional[object] = None     # (height, width, channels) array, when baked to memory
+    imports: tuple = ()                 # real paths of the files the source's imports read
+    shipped_bitmaps: tuple = ()         # the bitmaps/ files beside the source that the bake reads
+    sampling: Optional[object] = None   # matc.run.sampling.SamplingChoice, for --samples auto
+
+
+@dataclass
+class Previewed(Outcome):
+    diagnostics: list = field(default_factory=list)
+    material: Optional[str] = None
+    pixels: Optional[object] = None     # (size, size, 3) linear float64
+
+
+@dataclass
+class Benched(Outcome):
+    diagnostics: list = field(default_factory=list)
+    material: Optional[str] = None
+    bench: Optional[object] = None      # matc.run.benchmark.Bench
+
+
+# --------------------------------------------------------------------------- the runs
+
+
+@dataclass(frozen=True)
+class BakeJob:
+    """A bake ready to run: everything matc.engines.bands needs (picklable, so a
+    cluster's workers can take it)."""
+    material: object                    # matc.ir.fragments.Material
+    settings: object                    # matc.engines.bands.BakeSettings
+    context: object                     # matc.ir.context.BakeContext
+    source_sha256: Optional[str]
+
+
+def tile_context(material, settings, context, diags: list):
+    """``context`` with the bake plane wrapped for ``material``'s output side:
+    its noise made periodic (matc.passes.tiling); W720 for what cannot tile and
+    W721 for what was adjusted go into ``diags``."""
+    from matc.passes.tiling import analyse_tiling
+    from matc.engines.evaluate import output_root
+    found = analyse_tiling(material, output_root(material, settings.label, settings.side), settings.side,
+                           context)
+    diags.extend(found.diagnostics)
+    return context.replace(noise_tiling=found.noise)
+
+
+def prepare_bake(source, out: Optional[str] = None, *, settings=None, material: Optional[str] = None,
+                 context: Optional[ContextOptions] = None, normal: Optional[str] = None,
+                 view: Optional[str] = None, input_format: Optional[str] = None) -> tuple[Baked, Optional[BakeJob]]:
+    """Everything of :func:`bake_texture` before the pixels: compile, choose the
+    material, build and check the context.  The job is None when the result's
+    diagnostics say why it cannot bake."""
+    from matc.engines.bands import BakeSettings
+    settings = settings or BakeSettings()
+    options = context or ContextOptions()
+    got = Baked()
+    try:
+        guard_run([out], [source], options)
+        scene = resolve_scene(options)
+        compiled = compile_source(source, scene, options, input_format, got.diagnostics,
+                                  [material] if material else None)
+        if compiled is None:
+            return got, None
+        got.imports = compiled.imports
+        mat = choose_material(compiled.materials, source, "bake")
+        got.material = mat.name
+        shipped = source_bitmaps(source, input_format, [mat])
+        got.shipped_bitmaps = shipped_files(shipped)
+        guard_run([out], [source], options, [*got.imports, *got.shipped_bitmaps])
+        ctx = make_context(scene, options, shipped, normal=normal, view=view)
+        job = _checked_job(got, mat, settings, ctx, out)
+        if job is not None and out is not None:
+            job = dataclasses.replace(job, source_sha256=sha256(source))
+        return got, job
+    except MatcError as e:
+        got.diagnostics.extend(e.diagnostics)
+    return got, None
+
+
+def _checked_job(got: Baked, mat, settings, ctx, out: Optional[str]) -> Optional[BakeJob]:
+    """The settings and the context checked against ``mat`` (None, with the
+    diagnostics in ``got``, when it reads what the context lacks), then tiled
+    and sampled as the settings ask."""
+    from matc.engines.bands import check_settings, encoding_of
+    from matc.engines.evaluate import check_context
+    from matc.imageio.files import file_kind
+    from matc.run.sampling import AUTO
+    auto = settings.samples == AUTO
+    check_settings(dataclasses.replace(settings, samples=1) if auto else settings)
+    kind = file_kind(out) if out is not None else None
+    if kind is not None:
+        encoding_of(settings, kind)             # a format/option combination that makes no sense
+    missing = check_context(mat, settings.label, settings.side, ctx)
+    if missing:
+        got.diagnostics.extend(missing)
+        return None
+    if settings.tileable:
+        ctx = tile_context(mat, settings, ctx, got.diagnostics)
+    if auto:
+        settings = choose_samples(mat, settings, ctx, kind)
+        got.sampling = settings.sampling
+    return BakeJob(mat, settings, ctx, None)
+
+
+def choose_samples(material, settings, context, kind: Optional[str]):
+    """``settings`` with samples chosen by measurement for a file of ``kind``
+    (matc.run.sampling; None: a bake to memory)."""
+    from matc.run import sampling
+    enc = sampling.encoding_for(kind, settings.bits, role=settings.role, pixel_type=settings.pixel_type)
+    choice = sampling.choose_samples(material, settings, context, enc)
+    return dataclasses.replace(settings, samples=choice.samples, sampling=choice)
+
+
+def bake_texture(source, out: Optional[str] = None, *, settings=None, material: Optional[str] = None,
+                 context: Optional[ContextOptions] = None, normal: Optional[str] = None,
+                 view: Optional[str] = None, input_format: Optional[str] = None,
+                 progress: Optional[Callable[[str, int, int], None]] = None, follow_links: bool = True) -> Baked:
+    """Bake ``source``'s material (matc.engines.bands.BakeSettings ``settings``) over the
+    bake plane: to ``out`` (.exr, .png, .tif or .tx, atomically) or, when ``out`` is None,
+    to ``Baked.pixels``.  ``normal`` and ``view`` are X,Y,Z specs of the
+    plane's normal and the direction to the viewer.  ``progress(material,
+    rows_done, rows_total)`` is called after each band of a file bake.
+    ``follow_links`` False: ``out`` is a name made of a pattern (matc build),
+    and a symlink there is replaced rather than written through."""
+    got, job = prepare_bake(source, out, settings=settings, material=material, context=context, normal=normal,
+                            view=view, input_format=input_format)
+    if job is None:
+        return got
+    from matc.engines.bands import bake_array, bake_to_file
+    try:
+        if out is None:
+            got.pixels = bake_array(job.material, job.settings, job.context)
+        else:
+            rows = (lambda done, total: progress(got.material, done, total)) if progress else None
+            got.result = bake_to_file(job.material, job.settings, out, job.context,
+                                      source_sha256=job.source_sha256, progress=rows, follow_links=follow_links)
+    except MatcError as e:
+        got.diagnostics.extend(e.diagnostics)
+    return got
+
+
+def render_preview(source, out: Optional[str] = None, *, settings=None, material: Optional[str] = None,
+                   context: Optional[ContextOptions] = None, input_format: Optional[str] = None) -> Previewed:
+    """``source``'s material on a lit, cut-away sphere over a checker
+    (matc.run.preview.PreviewSettings ``settings``): written to ``out`` (.png or
+    .exr) when given; the linear pixels in ``Previewed.pixels`` either way."""
+    from matc.run.preview import PreviewSettings, image_kind, preview_to_file, render
+    settings = settings or PreviewSettings()
+    options = context or ContextOptions()
+    got = Previewed()
+    try:
+        guard_run([out], [source], options)
+        scene = resolve_scene(options)
+        settings.check()
+        if out is not None:
+            image_kind(out)
+        compiled = compile_source(source, scene, options, input_format, got.diagnostics,
+                                  [material] if material else None)
+        if compiled is None:
+            return got
+        mat = choose_material(compiled.materials, source, "preview")
+        got.material = mat.name
+        shipped = source_bitmaps(source, input_format, [mat])
+        guard_run([out], [source], options, [*compiled.imports, *shipped_files(shipped)])
+        ctx = make_context(scene, options, shipped)
+        got.pixels = preview_to_file(mat, out, settings, ctx) if out is not None else render(mat, settings, ctx)
+    except MatcError as e:
+        got.diagnostics.extend(e.diagnostics)
+    return got
+
+
+@dataclass
+class Sheeted(Outcome):
+    diagnostics: list = field(default_factory=list)
+    materials: list = field(default_factory=list)     # the names of the tiles, in reading order
+
+
+def sheet_sources(sources: Sequence) -> list:
+    """``sources`` with each directory replaced by its .mat files, sorted by name."""
+    from pathlib import Path
+    got = []
+    for src in sources:
+        if isinstance(src, str) and src != "-" and Path(src).is_dir():
+            got += sorted(str(p) for p in Path(src).glob("*.mat"))
+        else:
+            got.append(src)
+    return got
+
+
+def render_sheet(sources, out: str, *, settings=None, context: Optional[ContextOptions] = None,
+                 input_format: Optional[str] = None, columns: Optional[int] = None) -> Sheeted:
+    """A contact sheet (``out``, a .png) of every material of ``sources`` (files
+    or directories of .mat files): one preview tile each, labelled with its
+    name.  Nothing is written when any material has errors or cannot render."""
+    from matc.run.preview import PreviewSettings, image_kind, render_sheet as draw_sheet
+    settings = settings or PreviewSettings()
+    options = context or ContextOptions()
+    got = Sheeted()
+    try:
+        files = sheet_sources(list(sources) if isinstance(sources, (list, tuple)) else [sources])
+        guard_run([out], files, options)
+        scene = resolve_scene(options)
+        settings.check()
+        image_kind(out)
+        mats, shipped, read = [], {}, []
+        for f in files:
+            compiled = compile_source(f, scene, options, input_format, got.diagnostics)
+            if compiled is not None:
+                mats += compiled.materials
+                shipped = {**source_bitmaps(f, input_format, compiled.materials), **shipped}
+                read += compiled.imports
+        if not got.ok:
+            return got
+        guard_run([out], files, options, [*read, *shipped_files(shipped)])
+        got.materials = [m.name for m in mats]
+        draw_sheet(mats, out, settings, make_context(scene, options, shipped), columns)
+    except MatcError as e:
+        got.diagnostics.extend(e.diagnostics)
+    return got
+
+
+def bench(source, *, material: Optional[str] = None, context: Optional[ContextOptions] = None,
+          input_format: Optional[str] = None, progress: Optional[Callable[[str, str], None]] = None,
+          **grid) -> Benched:
+    """Bake ``source``'s material over a grid of settings and compare each
+    bake with a float64, 64-sample reference: ``grid`` holds the keywords of
+    matc.run.benchmark.run_bench (label, side, sizes, samples, precisions,
+    repeat, memory; None keeps its default).  The grid takes both paths of
+    the alternatives the output reads, unless ``context.alternative`` (or the
+    scene) chooses one, as it does for a bake.  ``progress(material, text)``
+    is told what runs next."""
+    options = context or ContextOptions()
+    grid = {k: v for k, v in grid.items() if v is not None}
+    got = Benched()
+    try:
+        scene = resolve_scene(options)
+        compiled = compile_source(source, scene, options, input_format, got.diagnostics,
+                                  [material] if material else None)
+        if compiled is None:
+            return got
+        mat = choose_material(compiled.materials, source, "bench")
+        got.material = mat.name
+        ctx = make_context(scene, options, source_bitmaps(source, input_format, [mat]))
+        from matc.run.benchmark import run_bench
+        from matc.engines.evaluate import check_context
+        missing = check_context(mat, grid.get("label", "color"), grid.get("side", "front"), ctx)
+        if missing:
+            got.diagnostics.extend(missing)
+            return got
+        if options.alternative:
+            grid.setdefault("alternatives", (options.alternative,))
+        told = (lambda text: progress(mat.name, text)) if progress else None
+        got.bench = run_bench(mat, ctx, progress=told, **grid)
+    except MatcError as e:
+        got.diagnostics.extend(e.diagnostics)
+    return got
