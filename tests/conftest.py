@@ -12,6 +12,9 @@ import pytest
 
 import cli_support
 
+# verse_host, verse_host_factory, lossy_proxy: the test-side Verse host (tests/verse/README.md)
+pytest_plugins = ["verse.fixtures"]
+
 _CACHE = tempfile.mkdtemp(prefix="matc-test-cache-")
 # The folder this file chose (in this process or in the one that started a
 # worker) is replaced; one the user chose is kept.
