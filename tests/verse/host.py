@@ -773,3 +773,33 @@ def _unrepresentable(node: Node) -> list[bytes]:
 
 
 HOSTILE = {"malformed": _malformed, "huge_ids": _huge_ids, "unrepresentable": _unrepresentable}
+
+
+def main(argv=None) -> int:
+    """``cd tests && python -m verse.host --port 4960``: a host to try clients against by hand."""
+    import argparse
+    ap = argparse.ArgumentParser(prog="python -m verse.host", description=main.__doc__)
+    ap.add_argument("--port", type=int, default=codec.DEFAULT_PORT)
+    ap.add_argument("--account", action="append", default=[], metavar="NAME:PASSWORD",
+                    help="accept only these logins (default: any)")
+    ap.add_argument("--mode", choices=["silent", "refuse", "version", *HOSTILE])
+    ap.add_argument("--seconds", type=float, default=None, help="stop after this long (default: at Ctrl-C)")
+    args = ap.parse_args(argv)
+    accounts = dict(a.split(":", 1) for a in args.account) or None
+    host = VerseHost(args.port, accounts=accounts, mode=args.mode).start()
+    print(f"verse test host on {host.server}", flush=True)
+    try:
+        host.wait_until(lambda h: False, args.seconds if args.seconds is not None else 1e9)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        host.stop()
+        print("received:", dict(host.received), flush=True)
+        print("stats:", dict(host.stats), flush=True)
+        for name, frags in host.material_nodes().items():
+            print(f"material {name!r}: {len(frags)} fragments, ids {sorted(frags)[:5]}...{sorted(frags)[-3:]}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

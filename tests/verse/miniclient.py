@@ -209,7 +209,7 @@ class MiniClient:
 
     # ------------------------------------------------------------------ conveniences
     def create_material(self, name: str, timeout: float = 5.0) -> int:
-        """node_index_subscribe(material), node_create, wait for the echo, name it; the node id."""
+        """node_index_subscribe(material), node_create, wait for the echo, name it (acknowledged); the node id."""
         before = {i for i, v in self.nodes.items() if v[0] == codec.MATERIAL and v[1] == codec.OWNER_MINE}
         self.send(bytes((codec.NODE_INDEX_SUBSCRIBE,)) + U32.pack(1 << codec.MATERIAL),
                   codec.node_create_command(0xFFFFFFFF, codec.MATERIAL, codec.OWNER_MINE))
@@ -217,6 +217,8 @@ class MiniClient:
             raise TimeoutError("no node_create echo")
         nid = min(self._mine(before))
         self.send(codec.node_name_command(nid, name))
+        if not self.wait(MiniClient.settled, timeout):
+            raise TimeoutError("node_name_set not acknowledged")
         return nid
 
     def _mine(self, before: set) -> set:
