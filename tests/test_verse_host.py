@@ -286,6 +286,17 @@ def test_unacknowledged_datagrams_are_sent_again(verse_host_factory):
         assert c.wait(lambda c: 0 in c.frags[nid])
 
 
+def test_an_idle_client_keeps_hearing_the_host(verse_host_factory):
+    host = verse_host_factory(keepalive=0.1)
+    with _client(host.address, seed=20) as c:
+        c.connect()
+        c.create_material("m")
+        before = c.stats["dropped"]
+        c.pump(0.5)
+        assert c.stats["dropped"] - before >= 2          # the same datagram again: an old id, dropped
+    assert host.stats["keepalives"] >= 2
+
+
 # ---------------------------------------------------------------------- hostile modes
 
 @pytest.mark.parametrize("mode", ["malformed", "huge_ids", "unrepresentable"])

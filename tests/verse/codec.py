@@ -122,11 +122,14 @@ def xor_stream(datagram: bytes, key: bytes) -> bytes:
     """Encrypts or decrypts (the same operation) everything after the packet id:
     byte j ^= key[(j + key[id % 64]) % 64]."""
     pid = U32.unpack_from(datagram)[0]
-    off = key[pid % KEY_BYTES]
-    out = bytearray(datagram)
-    for j in range(4, len(out)):
-        out[j] ^= key[(j + off) % KEY_BYTES]
-    return bytes(out)
+    n = len(datagram) - 4
+    if n <= 0:
+        return bytes(datagram)
+    start = (4 + key[pid % KEY_BYTES]) % KEY_BYTES
+    stream = (key[start:] + key[:start]) * (n // KEY_BYTES + 1)
+    # one big-integer XOR instead of a Python loop over the bytes
+    body = int.from_bytes(datagram[4:], "big") ^ int.from_bytes(stream[:n], "big")
+    return bytes(datagram[:4]) + body.to_bytes(n, "big")
 
 
 def login_block(name: str, password: str, rng=None) -> bytes:
@@ -176,13 +179,15 @@ class Reader:
         return len(self.data) - self.pos
 
     def need(self, n: int) -> None:
-        if self.left() < n:
+        if self.pos + n > len(self.data):
             raise Malformed(f"command needs {n} more bytes, {self.left()} left")
 
     def take(self, n: int) -> bytes:
-        self.need(n)
-        b = self.data[self.pos:self.pos + n]
-        self.pos += n
+        end = self.pos + n
+        if end > len(self.data):
+            raise Malformed(f"command needs {n} more bytes, {self.left()} left")
+        b = self.data[self.pos:end]
+        self.pos = end
         return b
 
     def u8(self) -> int:
@@ -234,6 +239,27 @@ FRAGMENT_LAYOUTS = {
 # (the reference's own length checks; a ramp wants room for one point).
 _MIN_BYTES = {0: 24, 1: 13, 2: 8, 3: 16, 4: 32, 7: 10, 8: 3, 9: 7, 10: 27, 11: 130, 12: 37, 14: 4}
 _SIZES = {"r": 8, "b": 1, "h": 2, "i": 4}
+
+
+# Types whose fields have a fixed size (no strings, not the ramp): their bytes are
+# relayed as they came, and decoded only when a test looks at them.
+FIXED_SIZES = {t: sum(_SIZES[k] for _, k in layout) for t, layout in FRAGMENT_LAYOUTS.items()
+               if layout is not None and all(k != "s" for _, k in layout)}
+
+
+def read_fragment_body(r: Reader, ftype: int) -> tuple[bytes | None, dict | None]:
+    """(the field bytes a relay sends on, the fields or None where ``fields_of``
+    decodes them later from those bytes).  The bytes are None for what a
+    reference sender does not send at all (a 0-point ramp)."""
+    size = FIXED_SIZES.get(ftype)
+    if size is not None:
+        return r.take(size), None
+    fields = read_fragment(r, ftype)
+    return write_fragment(ftype, fields), fields
+
+
+def fields_of(ftype: int, body: bytes) -> dict:
+    return read_fragment(Reader(body), ftype)
 
 
 def _read_ramp(r: Reader) -> dict:

@@ -26,8 +26,10 @@ Implemented, as the reference server does it:
   the sender's rules when relayed (15-character strings, ramps cut at a
   non-increasing position, 0-point ramps not sent);
 * ``connect_terminate`` (the avatar goes, its nodes stay with owner "none");
-  a 30 s silence ends a session; each connected client gets an avatar
-  object node, as on the reference server.
+  a 30 s silence ends a session; after ``keepalive`` (3 s) without sending,
+  the last datagram goes again unchanged (so an idle client still hears the
+  host); a new contact from a connected address counts only after 4 s of
+  silence; each connected client gets an avatar object node.
 
 Where the reference would hang a test, this host is kinder, and says so:
 ACK-less datagrams are re-sent after ``resend_after`` seconds (the reference
@@ -67,8 +69,16 @@ MAX_NAKS = 256
 @dataclass
 class Fragment:
     type: int
-    fields: Optional[dict]          # None for raw bytes injected by a hostile test
     body: Optional[bytes]           # the field bytes relayed to subscribers; None: not sent (0-point ramp)
+    fields: Optional[dict] = None   # decoded (None: decode body when asked)
+    raw: bool = False               # injected by a hostile test: body is anything at all
+
+    def decoded(self):
+        if self.raw:
+            return self.body
+        if self.fields is None:
+            self.fields = codec.fields_of(self.type, self.body)
+        return dict(self.fields)
 
 
 @dataclass
@@ -103,6 +113,7 @@ class Session:
     last_datagram: bytes = b""
     last_sent: float = 0.0
     seq: int = 0
+    rto: float = 0.0                # current re-send timeout: doubles on each timeout, back to resend_after on an ACK
     index_mask: int = 0             # node types whose node_creates this session gets
 
 
@@ -113,7 +124,8 @@ class VerseHost:
 
     def __init__(self, port: int = 0, *, accounts: Optional[dict] = None, mode: Optional[str] = None,
                  resend_after: float = 0.25, ack_delay: float = 1.0, session_timeout: float = 30.0,
-                 recontact_after: float = 4.0, refuse_in_clear: bool = False, key_seed=None):
+                 recontact_after: float = 4.0, keepalive: float = 3.0, refuse_in_clear: bool = False,
+                 key_seed=None):
         self.port = port
         self.accounts = accounts
         self.mode = mode
@@ -121,6 +133,7 @@ class VerseHost:
         self.ack_delay = ack_delay
         self.session_timeout = session_timeout
         self.recontact_after = recontact_after
+        self.keepalive = keepalive
         self.refuse_in_clear = refuse_in_clear
         self.key = _host_key(key_seed)
         self._lock = threading.RLock()
@@ -220,8 +233,7 @@ class VerseHost:
             out = {}
             for n in sorted(self._nodes.values(), key=lambda n: n.id):
                 if n.type == codec.MATERIAL:
-                    out[n.name] = {i: (f.type, dict(f.fields) if f.fields is not None else f.body)
-                                   for i, f in enumerate(n.frags) if f is not None}
+                    out[n.name] = {i: (f.type, f.decoded()) for i, f in enumerate(n.frags) if f is not None}
             return out
 
     def node_id(self, name: str) -> Optional[int]:
@@ -258,7 +270,9 @@ class VerseHost:
         """Another client's m_fragment_create; the id the fragment got."""
         with self._lock:
             self._other()
-            fid = self._fragment_create(self._node(node).id, frag_id, ftype, dict(fields))
+            fields = dict(fields)
+            fid = self._fragment_create(self._node(node).id, frag_id, ftype, codec.write_fragment(ftype, fields),
+                                        fields)
             self._flush_all()
             return fid
 
@@ -266,7 +280,7 @@ class VerseHost:
         """Another client changes some fields of an existing fragment."""
         with self._lock:
             f = self._node(node).frags[frag_id]
-            return self.edit(node, frag_id, f.type, {**f.fields, **changes})
+            return self.edit(node, frag_id, f.type, {**f.decoded(), **changes})
 
     def destroy(self, node, frag_id: int) -> None:
         with self._lock:
@@ -280,7 +294,7 @@ class VerseHost:
             n = self._node(node)
             while frag_id >= len(n.frags):
                 n.frags.extend([None] * 32)
-            n.frags[frag_id] = Fragment(ftype, None, bytes(body))
+            n.frags[frag_id] = Fragment(ftype, bytes(body), raw=True)
             for addr in list(n.subscribers):
                 self._queue(self._sessions.get(addr), codec.fragment_command(n.id, frag_id, ftype, body))
             self._flush_all()
@@ -351,25 +365,35 @@ class VerseHost:
             if s.stage == "contacted":
                 t = min(t, s.stage_sent + self.resend_after - now)
             for sent, _, _ in s.unacked.values():
-                t = min(t, sent + self.resend_after - now)
+                t = min(t, sent + (s.rto or self.resend_after) - now)
             if s.acks:
                 t = min(t, s.acks_since + self.ack_delay - now)
+            if s.stage == "connected" and s.last_datagram:
+                t = min(t, s.last_sent + self.keepalive - now)
         return max(t, 0.001)
 
     def _tick(self, now: float) -> None:
         for addr, s in list(self._sessions.items()):
-            if now - s.heard > (self.session_timeout if s.stage == "connected" else self.recontact_after * 8):
+            if now - s.heard > self.session_timeout:
                 self._end_session(s, "connection timed out")
                 continue
             if s.stage == "contacted" and now - s.stage_sent >= self.resend_after:
                 self._send_contact_reply(s, now)
             if s.stage != "connected":
                 continue
-            for pid, (sent, cmds, _) in list(s.unacked.items()):
-                if now - sent >= self.resend_after:
-                    self.stats["resent_after_timeout"] += 1
-                    self._requeue(s, pid)
+            rto = s.rto or self.resend_after
+            late = [pid for pid, (sent, _, _) in s.unacked.items() if now - sent >= rto]
+            for pid in late:
+                self.stats["resent_after_timeout"] += 1
+                self._requeue(s, pid)
+            if late:
+                s.rto = min(rto * 2, 2.0)           # a peer that does not answer is not flooded
             self._flush(s, now)
+            if s.last_datagram and now - s.last_sent >= self.keepalive:
+                # idle: the last datagram again, unchanged (the peer drops it, but has heard from us)
+                self.stats["keepalives"] += 1
+                self._sendto(s.last_datagram, s.addr)
+                s.last_sent = now
 
     def _sendto(self, data: bytes, addr) -> None:
         try:
@@ -398,9 +422,11 @@ class VerseHost:
                 s.heard = now
                 self._on_login(s, data[6:70], now)
                 return
-            if now - s.heard <= self.recontact_after:
+            if s.stage != "connected" and now - s.heard <= self.recontact_after:
                 s.heard = now                           # a repeat of an earlier stage: keeps the session alive
                 return
+            if s.stage == "connected" and now - s.heard <= self.recontact_after:
+                return                                  # a new contact counts only after 4 s of silence
         if pid == 0 and cmd == codec.PING:
             self.received["ping"] += 1
             return
@@ -549,7 +575,7 @@ class VerseHost:
                 name = "m_fragment_destroy"
                 self._fragment_destroy(node_id, frag_id)
             else:
-                self._fragment_create(node_id, frag_id, ftype, codec.read_fragment(r, ftype))
+                self._fragment_create(node_id, frag_id, ftype, *codec.read_fragment_body(r, ftype))
         else:
             self.stats["unknown_commands"] += 1
             self.events.append(("unknown command", s.name, cmd))
@@ -608,7 +634,8 @@ class VerseHost:
         for addr in list(node.subscribers):
             self._queue(self._sessions.get(addr), codec.node_name_command(nid, name))
 
-    def _fragment_create(self, nid: int, frag_id: int, ftype: int, fields: dict) -> Optional[int]:
+    def _fragment_create(self, nid: int, frag_id: int, ftype: int, body: Optional[bytes],
+                         fields: Optional[dict]) -> Optional[int]:
         node = self._nodes.get(nid)
         if node is None or node.type != codec.MATERIAL:
             return None
@@ -619,8 +646,7 @@ class VerseHost:
             frag_id = next((i for i, f in enumerate(node.frags) if f is None), size)
         while frag_id >= len(node.frags):
             node.frags.extend([None] * 32)
-        body = codec.write_fragment(ftype, fields)
-        node.frags[frag_id] = Fragment(ftype, fields, body)
+        node.frags[frag_id] = Fragment(ftype, body, fields)
         if body is not None:
             for addr in list(node.subscribers):
                 self._queue(self._sessions.get(addr), codec.fragment_command(nid, frag_id, ftype, body))
@@ -651,6 +677,7 @@ class VerseHost:
     def _acked(self, s: Session, pid: int) -> None:
         entry = s.unacked.pop(pid, None)
         if entry is not None:
+            s.rto = self.resend_after
             s.unacked_bytes -= entry[2]
             for item in entry[1]:
                 if not self._stale(s, item):
@@ -696,7 +723,8 @@ class VerseHost:
             take = 0 if items and items[-1][2] else len(s.acks)
             while take and len(body) + 5 * take > limit:
                 take -= 1
-            due = acks_now or (s.acks and now - s.acks_since >= self.ack_delay)
+            # two or more waiting go at once, as in the reference; a lone one waits ack_delay
+            due = acks_now or len(s.acks) >= 2 or (s.acks and now - s.acks_since >= self.ack_delay)
             if not items and not (take and due):
                 return
             acks = b"".join(s.acks[:take])

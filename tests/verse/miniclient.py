@@ -16,6 +16,8 @@ from typing import Callable, Optional
 from . import codec
 from .codec import U16, U32, Malformed, Reader
 
+WINDOW_BYTES = 100_000          # unacknowledged command bytes in flight, as the reference library keeps
+
 
 class Refused(ConnectionError):
     """The server answered the login with connect_terminate, or never accepted it."""
@@ -36,6 +38,7 @@ class MiniClient:
         self.in_expected = 2
         self.queue: collections.deque = collections.deque()
         self.unacked: dict = {}
+        self._unacked_bytes = 0
         self.acks: list = []
         self.nodes: dict = {}            # id -> [type, owner, name]
         self.frags: dict = collections.defaultdict(dict)   # node id -> {frag id: (type, fields)}
@@ -107,10 +110,11 @@ class MiniClient:
         self.sock.sendto(codec.xor_stream(datagram, self.data_key), self.server)
 
     def _flush(self) -> None:
-        while self.queue or self.acks:
+        while self.acks or (self.queue and self._in_flight() < WINDOW_BYTES):
             body, cmds = b"".join(self.acks), []
             self.acks = []
-            while self.queue and len(body) + len(self.queue[0]) <= codec.MAX_DATAGRAM - 4:
+            while self.queue and len(body) + len(self.queue[0]) <= codec.MAX_DATAGRAM - 4 \
+                    and self._in_flight() < WINDOW_BYTES:
                 c = self.queue.popleft()
                 body += c
                 cmds.append(c)
@@ -120,6 +124,10 @@ class MiniClient:
             self.stats["datagrams_out"] += 1
             if cmds:
                 self.unacked[pid] = (time.monotonic(), cmds)
+                self._unacked_bytes += sum(map(len, cmds))
+
+    def _in_flight(self) -> int:
+        return self._unacked_bytes
 
     def pump(self, seconds: float = 0.05) -> None:
         """Receive and answer for about ``seconds``."""
@@ -131,7 +139,7 @@ class MiniClient:
             now = time.monotonic()
             for pid, (sent, cmds) in list(self.unacked.items()):
                 if now - sent >= self.resend_after:
-                    del self.unacked[pid]
+                    self._forget(pid)
                     self.queue.extendleft(reversed(cmds))
                     self.stats["resent"] += len(cmds)
             self._flush()
@@ -145,6 +153,12 @@ class MiniClient:
                 return False
             self.pump(0.02)
         return True
+
+    def _forget(self, pid: int):
+        entry = self.unacked.pop(pid, None)
+        if entry is not None:
+            self._unacked_bytes -= sum(map(len, entry[1]))
+        return entry
 
     def settled(self) -> bool:
         return not self.queue and not self.unacked
@@ -167,9 +181,9 @@ class MiniClient:
             while r.left():
                 cmd = r.u8()
                 if cmd == codec.ACK:
-                    self.unacked.pop(r.u32(), None)
+                    self._forget(r.u32())
                 elif cmd == codec.NAK:
-                    entry = self.unacked.pop(r.u32(), None)
+                    entry = self._forget(r.u32())
                     if entry:
                         self.queue.extendleft(reversed(entry[1]))
                 else:
