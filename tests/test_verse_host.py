@@ -162,7 +162,26 @@ def test_fragment_ids_are_renumbered_as_the_reference_server_does(verse_host):
         assert verse_host.wait_until(lambda h: h.received["m_fragment_create"] == 7)
     frags = verse_host.material_nodes()["m"]
     assert {i: f[1]["red"] for i, f in frags.items()} == {0: 1.0, 1: 1.0, 2: 5.0, 3: 1.0, 4: 6.0, 36: 7.0}
+    assert verse_host.stats["renumbered"] == 1 and verse_host.stats["reference_overflow"] == 0
     assert verse_host.received["m_fragment_destroy"] == 2
+
+
+@pytest.mark.parametrize("crash", [False, True])
+def test_an_id_exactly_32_past_the_array_is_where_the_reference_server_crashes(verse_host_factory, crash):
+    host = verse_host_factory(reference_crash=crash)
+    color = {"red": 1.0, "green": 0.5, "blue": 0.25}
+    with _client(host.address, seed=21) as c:
+        c.connect()
+        nid = c.create_material("m")
+        c.fragment(nid, 0, COLOR, color)                 # the array is 32 slots now
+        c.fragment(nid, 64, COLOR, color)                # a 64-slot array would be needed: one past a grow
+        assert host.wait_until(lambda h: h.stats["reference_overflow"] == 1)
+        c.fragment(nid, 33, COLOR, color)
+        assert host.wait_until(lambda h: h.received["m_fragment_create"] == 3) != crash
+    assert (("crashed",) in host.events) == crash
+    assert host.connected() == ([] if crash else ["tester"])
+    if not crash:
+        assert sorted(host.material_nodes()["m"]) == [0, 33, 64]
 
 
 def test_a_subscriber_gets_the_state_then_every_change_from_any_client(verse_host):

@@ -22,7 +22,10 @@ Implemented, as the reference server does it:
   then its name, then every later change from any client);
 * ``m_fragment_create``/``m_fragment_destroy`` with the reference's slot
   rule: fragments live in an array grown 32 slots at a time; an id more than
-  32 past it, or 65535, lands in the first free slot; fields are re-packed by
+  32 past it, or 65535, lands in the first free slot (``stats["renumbered"]``);
+  an id exactly 32 past it, where the reference server writes past its array
+  and crashes, is counted (``stats["reference_overflow"]``) and, with
+  ``reference_crash=True``, silences the host as the crash does; fields are re-packed by
   the sender's rules when relayed (15-character strings, ramps cut at a
   non-increasing position, 0-point ramps not sent);
 * ``connect_terminate`` (the avatar goes, its nodes stay with owner "none");
@@ -125,7 +128,7 @@ class VerseHost:
     def __init__(self, port: int = 0, *, accounts: Optional[dict] = None, mode: Optional[str] = None,
                  resend_after: float = 0.25, ack_delay: float = 1.0, session_timeout: float = 30.0,
                  recontact_after: float = 4.0, keepalive: float = 3.0, refuse_in_clear: bool = False,
-                 key_seed=None):
+                 reference_crash: bool = False, key_seed=None):
         self.port = port
         self.accounts = accounts
         self.mode = mode
@@ -134,6 +137,7 @@ class VerseHost:
         self.session_timeout = session_timeout
         self.recontact_after = recontact_after
         self.keepalive = keepalive
+        self.reference_crash = reference_crash
         self.refuse_in_clear = refuse_in_clear
         self.key = _host_key(key_seed)
         self._lock = threading.RLock()
@@ -312,6 +316,13 @@ class VerseHost:
         with self._lock:
             for addr in list(self._sessions):
                 self._sendto(data, addr)
+
+    def _crash(self) -> None:
+        """What the reference server does at a write one past its fragment array: it dies
+        (here: forgets every session and answers nothing more until restarted)."""
+        self.events.append(("crashed",))
+        self.mode = "silent"
+        self._sessions.clear()
 
     def _other(self) -> int:
         if self._other_avatar is None or self._other_avatar not in self._nodes:
@@ -640,8 +651,18 @@ class VerseHost:
         if node is None or node.type != codec.MATERIAL:
             return None
         size = len(node.frags)
+        if frag_id == size + 32 and frag_id != 0xFFFF:
+            # The reference grows its array by 32 once and writes one slot past it: heap
+            # corruption, then a crash (observed: SIGSEGV in vs_node_material.c:109 under loss).
+            self.stats["reference_overflow"] += 1
+            self.events.append(("reference overflow", nid, frag_id))
+            if self.reference_crash:
+                self._crash()
+                return None
         if frag_id > size + 32:
-            frag_id = 0xFFFF                        # too far past the array: renumbered
+            if frag_id != 0xFFFF:
+                self.stats["renumbered"] += 1       # an explicit id, moved
+            frag_id = 0xFFFF                        # too far past the array: the first free slot
         if frag_id == 0xFFFF:
             frag_id = next((i for i, f in enumerate(node.frags) if f is None), size)
         while frag_id >= len(node.frags):

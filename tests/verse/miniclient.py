@@ -88,7 +88,9 @@ class MiniClient:
                                  self.server)
                 return time.monotonic() - t0
             elif stage == "login" and pid not in (0, 1):
-                raise Refused(f"the server refused the login of {name!r}")
+                # connect_terminate under a key we do not have; against the reference server a
+                # lost accept looks the same (it sends the accept once, then data we cannot read)
+                raise Refused(f"the server refused the login of {name!r} (or its accept was lost)")
         raise TimeoutError(f"no accept from {self.server} within {timeout} s")
 
     def _recv(self) -> Optional[bytes]:
@@ -111,7 +113,10 @@ class MiniClient:
 
     def _flush(self) -> None:
         while self.acks or (self.queue and self._in_flight() < WINDOW_BYTES):
-            body, cmds = b"".join(self.acks), []
+            body = b"".join(self.acks)
+            # a NAK is kept with the datagram's commands and goes again if that datagram is lost
+            # (the reference server re-sends only what is NAKed); ACKs are not
+            cmds = [a for a in self.acks if a[0] == codec.NAK]
             self.acks = []
             while self.queue and len(body) + len(self.queue[0]) <= codec.MAX_DATAGRAM - 4 \
                     and self._in_flight() < WINDOW_BYTES:
@@ -161,7 +166,10 @@ class MiniClient:
         return entry
 
     def settled(self) -> bool:
-        return not self.queue and not self.unacked
+        """Every command sent and acknowledged (NAKs aside)."""
+        def only_naks(cmds):
+            return all(c[0] == codec.NAK for c in cmds)
+        return only_naks(self.queue) and all(only_naks(cmds) for _, cmds in self.unacked.values())
 
     def _on_datagram(self, data: bytes) -> None:
         if len(data) < 5:
