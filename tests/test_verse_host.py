@@ -278,6 +278,10 @@ def test_a_gap_is_naked_and_an_old_id_dropped(verse_host):
         c.sock.sendto(codec.xor_stream(U32.pack(pid) + late, c.data_key), verse_host.address)
         assert verse_host.wait_until(lambda h: h.stats["dropped_old"] == 1)
         assert verse_host.received["m_fragment_create"] == 1
+        # an id far ahead (hostile, or a client's wrapped counter) NAKs at most 256 ids
+        c.sock.sendto(codec.xor_stream(U32.pack(0xFFFFFF00) + late, c.data_key), verse_host.address)
+        assert verse_host.wait_until(lambda h: h.received["m_fragment_create"] == 2)
+        assert verse_host.stats["naks_out"] == 1 + 256
 
 
 def test_a_malformed_command_drops_the_rest_of_its_datagram_only(verse_host):
