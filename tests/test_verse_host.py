@@ -284,6 +284,28 @@ def test_a_gap_is_naked_and_an_old_id_dropped(verse_host):
         assert verse_host.stats["naks_out"] == 1 + 256
 
 
+def _replies(c, want: bytes, timeout: float = 2.0) -> int:
+    """Reads the host's datagrams on ``c``'s socket until one holds ``want``; its packet id."""
+    c.sock.settimeout(timeout)
+    while True:
+        data = c.sock.recv(2000)
+        if U32.unpack_from(data)[0] > 1 and want in codec.xor_stream(data, c.data_key)[4:]:
+            return U32.unpack_from(data)[0]
+
+
+def test_a_nak_goes_again_when_the_datagram_carrying_it_is_naked(verse_host):
+    with _raw_session(verse_host) as c:
+        c.create_material("m")
+        pid = c.out_next
+        nak = bytes((codec.NAK,)) + U32.pack(pid)
+        c.sock.sendto(codec.xor_stream(U32.pack(pid + 1) + b"\x09" + U32.pack(0), c.data_key), verse_host.address)
+        carrier = _replies(c, nak)
+        # "the datagram with your NAK never came": the NAK comes again, in another datagram
+        c.sock.sendto(codec.xor_stream(U32.pack(pid + 2) + bytes((codec.NAK,)) + U32.pack(carrier), c.data_key),
+                      verse_host.address)
+        assert _replies(c, nak) > carrier
+
+
 def test_a_malformed_command_drops_the_rest_of_its_datagram_only(verse_host):
     with _raw_session(verse_host) as c:
         nid = c.create_material("m")

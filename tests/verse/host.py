@@ -10,7 +10,8 @@ Implemented, as the reference server does it:
   reference server does) and the XOR stream after it;
 * packet ids (from 2, 0 skipped), an ACK for every datagram, a NAK for each
   id skipped, datagrams below the expected id dropped (no reorder buffer),
-  ACK/NAK anywhere in a datagram; re-send of NAKed commands under a new id;
+  ACK/NAK anywhere in a datagram; re-send of NAKed commands under a new id
+  (a NAK of its own goes again if the datagram carrying it is lost);
   a newer command to the same address (command byte and ids) replaces an
   unsent older one and cancels its re-send; a 100,000-byte unacked window;
 * the ordered commands of one session: parsed in datagram order, an
@@ -396,7 +397,7 @@ class VerseHost:
             late = [pid for pid, (sent, _, _) in s.unacked.items() if now - sent >= rto]
             for pid in late:
                 self.stats["resent_after_timeout"] += 1
-                self._requeue(s, pid)
+                self._requeue(s, pid, naks_too=False)
             if late:
                 s.rto = min(rto * 2, 2.0)           # a peer that does not answer is not flooded
             self._flush(s, now)
@@ -704,12 +705,14 @@ class VerseHost:
                 if not self._stale(s, item):
                     s.latest.pop(codec.address_of(item[1]) if not item[2] else ("alone", item[0]), None)
 
-    def _requeue(self, s: Session, pid: int) -> None:
+    def _requeue(self, s: Session, pid: int, naks_too: bool = True) -> None:
+        """Queue a datagram's commands again (NAKed, or not acknowledged in time); its own
+        NAKs go again only when the peer NAKs it (a peer may not ACK a datagram of NAKs)."""
         entry = s.unacked.pop(pid, None)
         if entry is None:
             return
         s.unacked_bytes -= entry[2]
-        items = [item for item in entry[1] if not self._stale(s, item)]
+        items = [item for item in entry[1] if not self._stale(s, item) and (naks_too or item[1][0] != codec.NAK)]
         self.stats["commands_resent"] += len(items)
         s.queue.extendleft(reversed(items))
 
@@ -748,9 +751,15 @@ class VerseHost:
             due = acks_now or len(s.acks) >= 2 or (s.acks and now - s.acks_since >= self.ack_delay)
             if not items and not (take and due):
                 return
-            acks = b"".join(s.acks[:take])
+            acks = s.acks[:take]
             del s.acks[:take]
-            self._send_datagram(s, acks + bytes(body), items, now)
+            # A NAK goes again if its datagram is lost, as the reference's do: the reference
+            # client re-sends only what is NAKed.  An ACK does not.
+            for nak in (a for a in acks if a[0] == codec.NAK):
+                s.seq += 1
+                s.latest[nak] = s.seq
+                items.append((s.seq, nak, False))
+            self._send_datagram(s, b"".join(acks) + bytes(body), items, now)
 
     def _send_datagram(self, s: Session, body: bytes, items: list, now: float, encrypt: bool = True) -> None:
         pid = s.out_next

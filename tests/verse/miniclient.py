@@ -191,6 +191,7 @@ class MiniClient:
                 if cmd == codec.ACK:
                     self._forget(r.u32())
                 elif cmd == codec.NAK:
+                    only_acks = False           # a NAK is acknowledged: it is re-sent when lost
                     entry = self._forget(r.u32())
                     if entry:
                         self.queue.extendleft(reversed(entry[1]))
