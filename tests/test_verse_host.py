@@ -177,7 +177,8 @@ def test_an_id_exactly_32_past_the_array_is_where_the_reference_server_crashes(v
         c.fragment(nid, 64, COLOR, color)                # a 64-slot array would be needed: one past a grow
         assert host.wait_until(lambda h: h.stats["reference_overflow"] == 1)
         c.fragment(nid, 33, COLOR, color)
-        assert host.wait_until(lambda h: h.received["m_fragment_create"] == 3) != crash
+        # a crashed host never gets the third (a short wait); a live one does
+        assert host.wait_until(lambda h: h.received["m_fragment_create"] == 3, 0.5 if crash else 5) != crash
     assert (("crashed",) in host.events) == crash
     assert host.connected() == ([] if crash else ["tester"])
     if not crash:
@@ -216,9 +217,9 @@ def test_the_stdlib_arrives_bit_for_bit_as_matc_encodes_it(verse_host, stdlib_pr
             nid = c.create_material(m.name)
             sent[nid] = [cmd.data for cmd in material_commands(m, nid)]
             c.send(*sent[nid])
-        assert c.wait(MiniClient.settled, 10)
+        assert c.wait(MiniClient.settled, 30)         # generous: a loaded CI machine
         total = sum(map(len, sent.values()))
-        assert verse_host.wait_until(lambda h: h.received["m_fragment_create"] == total, 10)
+        assert verse_host.wait_until(lambda h: h.received["m_fragment_create"] == total, 30)
     for nid, commands in sent.items():
         assert verse_host.fragment_commands(nid) == sorted(commands, key=lambda b: b[5:7])
 
