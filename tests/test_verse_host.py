@@ -50,8 +50,12 @@ def test_rsa_round_trip_and_xor_is_its_own_inverse():
     sealed = codec.xor_stream(datagram, data_key)
     assert sealed[:4] == datagram[:4] and sealed != datagram
     assert codec.xor_stream(sealed, data_key) == datagram
-    # byte j ^= key[(j + key[id % 64]) % 64]
-    assert sealed[4] == datagram[4] ^ data_key[(4 + data_key[7]) % 64]
+    # byte j ^= key[(j + key[id % 64]) % 64], for every byte after the id
+    for pid in (2, 63, 64, 0xFFFFFFFF):
+        datagram = U32.pack(pid) + bytes(range(200)) * 7
+        sealed = codec.xor_stream(datagram, data_key)
+        off = data_key[pid % 64]
+        assert sealed == datagram[:4] + bytes(b ^ data_key[(j + off) % 64] for j, b in enumerate(datagram) if j >= 4)
 
 
 def test_a_sixteen_character_string_puts_the_receiver_one_byte_out_of_step():
