@@ -33,6 +33,9 @@ COMMANDS = {
     "fmt": "fmt_cmd",
     "build": "build_cmd",
     "lsp": "lsp_cmd",
+    "push": "push_cmd",
+    "watch": "watch_cmd",
+    "pull": "pull_cmd",
 }
 
 

@@ -127,6 +127,13 @@ CODES: dict[str, Code] = {c.code: c for c in (
     Code("E930", "bad-manifest", _E, "A build manifest (matc build) that is not TOML, has an unknown key or value, matches no file, or writes two targets to one file.", TROUBLE),
     Code("E902", "bad-config", _E, "A configuration file ([tool.matc] in pyproject.toml, or matc.toml) that is not "
          "valid TOML, has an unknown key or a value of the wrong kind.", TROUBLE),
+    # a live Verse server (matc push, watch, pull)
+    Code("E940", "verse-unreachable", _E, "No Verse server answered within --timeout, nothing listens at the address, or the connection was lost.", TROUBLE),
+    Code("E941", "verse-refused", _E, "The Verse server refused the login (name or password), or speaks another protocol release.", TROUBLE),
+    Code("W942", "verse-bad-data", _W, "A datagram or command from the server that cannot be read (cut short, unknown command, too long, a fragment id that names no slot); it is dropped, as the reference receiver drops it."),
+    Code("E943", "verse-mismatch", _E, "What the server holds, read back, is not what matc sent, and does not become so.", TROUBLE),
+    Code("W944", "verse-foreign-edit", _W, "Another client changed a fragment of the node matc watch keeps (kept by default; --force reasserts matc's)."),
+    Code("E945", "verse-credentials", _E, "The Verse credentials cannot be used: a config file readable by group or others, unreadable or malformed, or a name or password longer than 31 bytes.", TROUBLE),
     Code("W990", "unused-suppression", _W, "A '# matc: ignore[...]' comment that hides nothing: no such "
          "diagnostic on its line, an unknown or error code, or no code named."),
 )}

@@ -330,3 +330,36 @@ def _apply(r: _Reader, nodes, skipped_nodes, node_for, start: int, node_id: int,
         frag_id = slot
     node.grow_to(frag_id)
     node.slots[frag_id] = frag
+
+
+@dataclass(frozen=True)
+class FragmentCommand:
+    """One m_fragment_create / destroy read in place (a live stream: the ids
+    are the sender's, applied by the caller, not renumbered here)."""
+    node_id: int
+    frag_id: int
+    fragment: Optional[Fragment]      # None: destroy (type above 15)
+    end: int                          # offset just past the command
+    diagnostics: tuple = ()
+
+
+def read_fragment_command(data: bytes, pos: int, *, source: str = "<bytes>",
+                          real64_order: str = "reference") -> FragmentCommand | list[Diagnostic]:
+    """The m_fragment command at ``data[pos]`` (its command byte, 68), read with
+    the same field checks as :func:`decode_stream`.  Never raises: a command
+    the bytes cannot hold gives the diagnostics (E500) instead."""
+    r = _Reader(data, source, real64_order)
+    r.pos = pos + 1
+    try:
+        node_id = r.u32("m_fragment.node_id")
+        frag_id = r.u16("m_fragment.frag_id")
+        ftype = r.u8("m_fragment.type")
+        frag = None
+        if ftype <= FragmentType.OUTPUT:
+            cls = FRAGMENT_CLASSES[FragmentType(ftype)]
+            frag = cls(**_read_fields(r, cls, pos), span=r.span(pos, r.pos))
+    except _Truncated as t:
+        r.report("E500", pos, len(data), f"the input ends inside the command that starts here: {t.what} "
+                                         f"at byte {t.offset} needs {t.need} byte{'s' if t.need != 1 else ''}")
+        return r.diags
+    return FragmentCommand(node_id, frag_id, frag, r.pos, tuple(r.diags))

@@ -1,0 +1,262 @@
+"""The system commands a material client sends and reads, and the split of a
+datagram's body into commands (shared/spec/verse-session.md; the layouts are
+those of the specification's protocol/commands-s.xml).
+
+Material commands are not defined here: they are matc.backends.wire's (to
+send) and matc.readers.wire's (to read, with its checks) - one definition of
+their bytes.  A command carries no length, so a body is read command by
+command; one that cannot be read ends the body, as in the reference receiver,
+and is reported (W942), never raised.
+"""
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+from typing import Optional, Union
+
+from matc.backends.wire import CMD_FRAGMENT_CREATE, CMD_NODE_CREATE, NODE_TYPE_MATERIAL
+from matc.diagnostics import Diagnostic, Severity
+from matc.readers.wire import FragmentCommand, read_fragment_command
+
+CMD_CONNECT, CMD_ACCEPT, CMD_TERMINATE = 0, 1, 2
+CMD_ERROR_MESSAGE = 6
+CMD_ACK, CMD_NAK = 7, 8
+CMD_INDEX_SUBSCRIBE = 9
+CMD_NODE_SUBSCRIBE = 11
+CMD_TAG_GROUP_CREATE, CMD_TAG_GROUP_SUBSCRIBE = 16, 17
+CMD_NODE_NAME_SET = 19
+OWNER_MINE = 1
+OWNER_DESTROY = 0xFF          # node_create with owner ~0 is node_destroy
+NODE_ANY = 0xFFFFFFFF
+NAME_SIZE, LONG_NAME_SIZE = 16, 512
+NODE_NAME_MAX = LONG_NAME_SIZE - 1
+
+_U8, _U16, _U32 = struct.Struct(">B"), struct.Struct(">H"), struct.Struct(">I")
+
+
+def _string(s: str, size: int) -> bytes:
+    raw = s.encode("utf-8")[:size]
+    return raw.split(b"\0", 1)[0] + b"\0"
+
+
+def ack(packet_id: int) -> bytes:
+    return _U8.pack(CMD_ACK) + _U32.pack(packet_id)
+
+
+def nak(packet_id: int) -> bytes:
+    return _U8.pack(CMD_NAK) + _U32.pack(packet_id)
+
+
+def node_index_subscribe(node_types: tuple[int, ...]) -> bytes:
+    mask = 0
+    for t in node_types:
+        mask |= 1 << t
+    return _U8.pack(CMD_INDEX_SUBSCRIBE) + _U32.pack(mask)
+
+
+def node_create_material() -> bytes:
+    """node_create asking for a new material node; the server picks the id."""
+    return _U8.pack(CMD_NODE_CREATE) + _U32.pack(NODE_ANY) + _U8.pack(NODE_TYPE_MATERIAL) + _U8.pack(OWNER_MINE)
+
+
+def node_destroy(node_id: int) -> bytes:
+    return _U8.pack(CMD_NODE_CREATE) + _U32.pack(node_id) + _U8.pack(0xFF) + _U8.pack(OWNER_DESTROY)
+
+
+def node_subscribe(node_id: int, on: bool = True) -> bytes:
+    return _U8.pack(CMD_NODE_SUBSCRIBE) + _U32.pack(node_id) + _U8.pack(1 if on else 0)
+
+
+def node_name_set(node_id: int, name: str) -> bytes:
+    return _U8.pack(CMD_NODE_NAME_SET) + _U32.pack(node_id) + _string(name, NODE_NAME_MAX)
+
+
+def fragment_destroy(node_id: int, frag_id: int) -> bytes:
+    return _U8.pack(CMD_FRAGMENT_CREATE) + _U32.pack(node_id) + _U16.pack(frag_id) + _U8.pack(0xFF)
+
+
+def connect_terminate(bye: str) -> bytes:
+    return _U8.pack(CMD_TERMINATE) + _string(bye, NODE_NAME_MAX)
+
+
+def address(cmd: bytes):
+    """What a newer command replaces (the reference queue's "address"): the
+    command id and the ids before its values; None: every one counts (node_create
+    of a new node, which two calls mean twice)."""
+    c = cmd[0]
+    if c == CMD_FRAGMENT_CREATE:
+        return cmd[:7]
+    if c == CMD_NODE_SUBSCRIBE:
+        return cmd[:6]          # unsubscribe then subscribe (a read-back) must both go
+    if c == CMD_NODE_NAME_SET:
+        return cmd[:5]
+    if c == CMD_NODE_CREATE and cmd[1:5] != b"\xff\xff\xff\xff":
+        return cmd[:5]          # destroy of a known node
+    if c == CMD_INDEX_SUBSCRIBE:
+        return cmd[:1]
+    return None
+
+
+# --------------------------------------------------------------------------- reading a body
+
+
+@dataclass(frozen=True)
+class Ack:
+    packet_id: int
+
+
+@dataclass(frozen=True)
+class Nak:
+    packet_id: int
+
+
+@dataclass(frozen=True)
+class NodeCreated:
+    node_id: int
+    node_type: int
+    owner: int
+
+
+@dataclass(frozen=True)
+class NodeDestroyed:
+    node_id: int
+
+
+@dataclass(frozen=True)
+class NodeNamed:
+    node_id: int
+    name: str
+
+
+@dataclass(frozen=True)
+class FragmentSet:
+    """An m_fragment_create (``command.fragment`` set) or destroy as received;
+    ``raw``: its bytes, what read-back compares bit for bit."""
+    command: FragmentCommand
+    raw: bytes
+
+
+@dataclass(frozen=True)
+class Terminated:
+    message: str
+
+
+@dataclass(frozen=True)
+class Ignored:
+    """A command a material client has no use for (tag groups, subscriptions,
+    error messages), read past."""
+    cmd: int
+
+
+Event = Union[Ack, Nak, NodeCreated, NodeDestroyed, NodeNamed, FragmentSet, Terminated, Ignored]
+
+
+class _Short(Exception):
+    pass
+
+
+class _Body:
+    def __init__(self, data: bytes, pos: int):
+        self.data, self.pos = data, pos
+
+    def take(self, n: int) -> bytes:
+        if self.pos + n > len(self.data):
+            raise _Short()
+        b = self.data[self.pos:self.pos + n]
+        self.pos += n
+        return b
+
+    def u8(self) -> int:
+        return self.take(1)[0]
+
+    def u16(self) -> int:
+        return _U16.unpack(self.take(2))[0]
+
+    def u32(self) -> int:
+        return _U32.unpack(self.take(4))[0]
+
+    def string(self, size: int) -> str:
+        # as the reference unpacker: at most size - 1 characters, then one more byte
+        end = self.data.find(b"\0", self.pos, self.pos + size - 1)
+        if end < 0:
+            end = min(self.pos + size - 1, len(self.data))
+        raw = self.data[self.pos:end]
+        if end >= len(self.data):
+            raise _Short()
+        self.pos = end + 1
+        return raw.decode("utf-8", "replace")
+
+
+def _bad(source: str, message: str) -> Diagnostic:
+    from matc.diagnostics import diag
+    d = diag("W942", f"{source}: {message}")
+    return Diagnostic(d.code, d.message, d.span, d.notes, Severity.WARNING)
+
+
+def read_body(data: bytes, *, source: str = "server", start: int = 4) -> tuple[list[Event], list[Diagnostic]]:
+    """The commands of one decrypted datagram (``data``: the whole datagram,
+    its id first).  Never raises; what cannot be read is reported (W942) and
+    ends the body."""
+    events: list[Event] = []
+    diags: list[Diagnostic] = []
+    b = _Body(data, start)
+    while b.pos < len(data):
+        at = b.pos
+        cmd = b.u8()
+        try:
+            ev = _read_command(b, cmd, data, at, source, diags)
+        except _Short:
+            diags.append(_bad(source, f"command {cmd} at byte {at} of a {len(data)}-byte datagram "
+                                      "is cut short; the rest of the datagram is dropped"))
+            break
+        if ev is None:
+            diags.append(_bad(source, f"command id {cmd} at byte {at} is not one matc reads; commands "
+                                      f"carry no length, so the remaining {len(data) - at} bytes are dropped"))
+            break
+        events.append(ev)
+    return events, diags
+
+
+def _read_command(b: _Body, cmd: int, data: bytes, at: int, source: str, diags) -> Optional[Event]:
+    if cmd == CMD_ACK:
+        return Ack(b.u32())
+    if cmd == CMD_NAK:
+        return Nak(b.u32())
+    if cmd == CMD_NODE_CREATE:
+        node_id, ntype, owner = b.u32(), b.u8(), b.u8()
+        if owner == OWNER_DESTROY or ntype >= 7:
+            return NodeDestroyed(node_id)
+        return NodeCreated(node_id, ntype, owner)
+    if cmd == CMD_NODE_NAME_SET:
+        node_id = b.u32()
+        return NodeNamed(node_id, b.string(LONG_NAME_SIZE))
+    if cmd == CMD_FRAGMENT_CREATE:
+        got = read_fragment_command(data, at, source=source)
+        if isinstance(got, list):
+            raise _Short()
+        diags.extend(got.diagnostics)
+        b.pos = got.end
+        return FragmentSet(got, bytes(data[at:got.end]))
+    if cmd == CMD_TERMINATE:
+        return Terminated(b.string(LONG_NAME_SIZE))
+    if cmd == CMD_ERROR_MESSAGE:
+        b.string(LONG_NAME_SIZE)
+        return Ignored(cmd)
+    if cmd == CMD_INDEX_SUBSCRIBE:
+        b.u32()
+        return Ignored(cmd)
+    if cmd == CMD_NODE_SUBSCRIBE:
+        b.u32()
+        b.u8()
+        return Ignored(cmd)
+    if cmd == CMD_TAG_GROUP_CREATE:
+        b.u32()
+        b.u16()
+        b.string(NAME_SIZE)
+        return Ignored(cmd)
+    if cmd == CMD_TAG_GROUP_SUBSCRIBE:
+        b.u32()
+        b.u16()
+        b.u8()
+        return Ignored(cmd)
+    return None

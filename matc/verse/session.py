@@ -1,0 +1,237 @@
+"""A Verse session as a material client sees it: the material nodes the
+server lists, their names, and for each subscribed node a mirror of its
+fragments built from what the server sends (the ids it echoes are the
+truth: the reference server renumbers sparse ids).  matc.verse.sync plans
+what to send; this module sends it and waits for the server to agree.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+from matc.backends.wire import NODE_TYPE_MATERIAL
+from matc.diagnostics import Diagnostic
+from matc.ir.fragments import Fragment
+from matc.verse import codec
+from matc.verse.transport import DEFAULT_PORT, Transport, VerseError, fail
+
+MAX_NODES = 65536          # material nodes tracked at most (a hostile index is not followed further)
+QUIET = 0.12               # s without a datagram: what the server had to say has arrived
+TABLE_STEP = 32            # the reference server grows a node's table 32 slots at a time
+
+
+@dataclass
+class MaterialNode:
+    node_id: int
+    owner: int
+    name: Optional[str] = None
+    subscribed: bool = False
+    slots: dict = field(default_factory=dict)         # frag id -> the command's bytes, as received
+    fragments: dict = field(default_factory=dict)     # frag id -> Fragment
+    ours: dict = field(default_factory=dict)          # frag id -> [bytes or None] sent, not yet echoed
+    foreign: list = field(default_factory=list)       # [(frag id, bytes or None)] others' changes
+    changed_at: float = 0.0
+
+    def table_size(self) -> int:
+        """What the server's table holds at least (a lower bound from the echoes)."""
+        if not self.slots:
+            return 0
+        top = max(self.slots) + 1
+        return -(-top // TABLE_STEP) * TABLE_STEP
+
+
+class Session:
+    """Made by :func:`matc.verse.connect`; a context manager that ends with
+    connect_terminate however it is left."""
+
+    def __init__(self, transport: Transport, *, timeout: float):
+        self.transport = transport
+        self.timeout = timeout
+        self.nodes: dict[int, MaterialNode] = {}
+        self.indexed = False
+        self.terminated: Optional[str] = None
+        self.on_fragment: Optional[Callable] = None
+
+    # ------------------------------------------------------------------ plumbing
+
+    @property
+    def diagnostics(self) -> list[Diagnostic]:
+        return self.transport.diagnostics
+
+    @property
+    def avatar(self) -> int:
+        return self.transport.avatar
+
+    def __enter__(self) -> "Session":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self, bye: str = "matc: done") -> None:
+        self.transport.terminate(bye)
+
+    def pump(self, wait: float = 0.0) -> int:
+        """Send and receive for up to ``wait`` s; the number of commands that arrived."""
+        t = self.transport
+        events = t.pump(wait)
+        for ev in events:
+            self._apply(ev)
+        silent = time.monotonic() - t.last_in
+        if self.terminated is not None:
+            raise fail("E940", f"Verse server {t.peer_text} ended the session: {self.terminated}")
+        if silent > max(self.timeout, 3.0) + 1.0:     # the keep-alive gets an ACK every second
+            raise fail("E940", f"Verse server {t.peer_text} has not answered for {silent:.1f} s; "
+                               "the connection is lost")
+        return len(events)
+
+    def _apply(self, ev) -> None:
+        if isinstance(ev, codec.NodeCreated):
+            if ev.node_type == NODE_TYPE_MATERIAL and ev.node_id not in self.nodes and len(self.nodes) < MAX_NODES:
+                self.nodes[ev.node_id] = MaterialNode(ev.node_id, ev.owner)
+        elif isinstance(ev, codec.NodeDestroyed):
+            self.nodes.pop(ev.node_id, None)
+        elif isinstance(ev, codec.NodeNamed):
+            node = self.nodes.get(ev.node_id)
+            if node is not None:
+                node.name = ev.name
+        elif isinstance(ev, codec.FragmentSet):
+            self._fragment(ev)
+        elif isinstance(ev, codec.Terminated):
+            self.terminated = ev.message or "no reason given"
+
+    def _fragment(self, ev: codec.FragmentSet) -> None:
+        c = ev.command
+        node = self.nodes.get(c.node_id)
+        if node is None or not node.subscribed:
+            return
+        if c.frag_id == 0xFFFF:
+            self.diagnostics.append(codec._bad(self.transport.peer_text,
+                                               f"node {c.node_id} sent fragment id 0xFFFF, which names no "
+                                               "slot; ignored"))
+            return
+        raw = ev.raw if c.fragment is not None else None
+        if raw is None:
+            node.slots.pop(c.frag_id, None)
+            node.fragments.pop(c.frag_id, None)
+        else:
+            node.slots[c.frag_id] = raw
+            node.fragments[c.frag_id] = c.fragment
+        node.changed_at = time.monotonic()
+        sent = node.ours.get(c.frag_id)
+        if sent and raw in sent:
+            del sent[:sent.index(raw) + 1]
+        else:
+            node.foreign.append((c.frag_id, raw))
+        if self.on_fragment is not None:
+            self.on_fragment(node, c.frag_id, raw)
+
+    def wait(self, done: Callable[[], bool], what: str, limit: Optional[float] = None) -> None:
+        """Pump until ``done()``; E940 naming ``what`` after ``limit`` s (the timeout)."""
+        deadline = time.monotonic() + (self.timeout if limit is None else limit)
+        while not done():
+            if time.monotonic() > deadline:
+                raise fail("E940", f"Verse server {self.transport.peer_text}: no answer while {what} "
+                                   f"within {self.timeout if limit is None else limit:g} s")
+            self.pump(0.02)
+
+    def settled(self) -> bool:
+        """Everything sent is acknowledged, no gap is waiting and the server has been quiet."""
+        t = self.transport
+        return t.idle and not t.naks and time.monotonic() - t.last_in >= QUIET
+
+    # ------------------------------------------------------------------ nodes
+
+    def index(self) -> dict[int, MaterialNode]:
+        """Every material node on the server, named (subscribes to each to learn its name)."""
+        if not self.indexed:
+            self.transport.send(codec.node_index_subscribe((NODE_TYPE_MATERIAL,)))
+            self.indexed = True
+            self.wait(self.settled, "listing the material nodes")
+        for node in self.nodes.values():
+            if node.name is None and not node.subscribed:
+                self.subscribe(node)
+        self.wait(lambda: all(n.name is not None for n in self.nodes.values()), "reading node names")
+        return self.nodes
+
+    def find(self, name: str) -> Optional[MaterialNode]:
+        """The material node called ``name`` (the lowest id when several are)."""
+        for node_id in sorted(self.index()):
+            if self.nodes[node_id].name == name:
+                return self.nodes[node_id]
+        return None
+
+    def subscribe(self, node: MaterialNode) -> None:
+        node.subscribed = True
+        self.transport.send(codec.node_subscribe(node.node_id))
+
+    def unsubscribe(self, node: MaterialNode) -> None:
+        node.subscribed = False
+        self.transport.send(codec.node_subscribe(node.node_id, on=False))
+
+    def create(self, names: list[str]) -> list[MaterialNode]:
+        """New material nodes called ``names``, subscribed.  The server picks
+        the ids and answers each node_create with one owned by us; a node
+        created twice (a re-sent node_create whose first copy did arrive) is
+        destroyed again."""
+        self.index()
+        known = set(self.nodes)
+        for _ in names:
+            self.transport.send(codec.node_create_material())
+
+        def new_mine():
+            return sorted(i for i, n in self.nodes.items() if i not in known and n.owner == codec.OWNER_MINE)
+        self.wait(lambda: len(new_mine()) >= len(names), "creating material nodes")
+        got = new_mine()
+        made = [self.nodes[i] for i in got[:len(names)]]
+        for extra in got[len(names):]:
+            self.transport.send(codec.node_destroy(extra))
+        for node, name in zip(made, names):
+            self.rename(node, name)
+            self.subscribe(node)
+        return made
+
+    def rename(self, node: MaterialNode, name: str) -> None:
+        node.name = name
+        self.transport.send(codec.node_name_set(node.node_id, name))
+
+    # ------------------------------------------------------------------ fragments
+
+    def send_fragment(self, node: MaterialNode, frag_id: int, command: Optional[bytes]) -> None:
+        """An m_fragment_create (``command``, its bytes) or, with None, a destroy."""
+        node.ours.setdefault(frag_id, []).append(command)
+        self.transport.send(command if command is not None else codec.fragment_destroy(node.node_id, frag_id))
+
+    def read_back(self, nodes: list, agreed: Callable[[], bool], limit: Optional[float] = None) -> None:
+        """Fresh subscriptions: forget the mirrors and let the server send all
+        the nodes hold (unsubscribe and subscribe go in one datagram, in order);
+        pump until ``agreed()`` and the server is quiet, or it has been quiet a while."""
+        for node in nodes:
+            self.unsubscribe(node)
+            node.slots.clear()
+            node.fragments.clear()
+            node.ours.clear()
+            self.subscribe(node)
+        deadline = time.monotonic() + (self.timeout if limit is None else limit)
+        while time.monotonic() < deadline:
+            self.pump(0.01)
+            quiet = time.monotonic() - self.transport.last_in
+            if self.settled() and (agreed() or quiet > 0.3):
+                return
+
+
+def connect(host: str, port: int = DEFAULT_PORT, *, user: str, password: str, timeout: float = 5.0) -> Session:
+    """A session with the Verse server at ``host:port``, logged in as ``user``.
+    Raises matc.verse.VerseError (E940: nobody answered within ``timeout`` s;
+    E941: refused)."""
+    transport = Transport(host, port, timeout=timeout)
+    try:
+        transport.handshake(user, password)
+    except BaseException:
+        transport.sock.close()
+        raise
+    return Session(transport, timeout=timeout)
+
+
+__all__ = ["MaterialNode", "Session", "VerseError", "connect"]

@@ -1,0 +1,178 @@
+"""What to send so that a material node holds a compiled material, and the
+loop that sends it until the server's echo agrees bit for bit.
+
+Fragment ids are allocated densely from 1 (0xFFFF is "no link", and the
+reference server renumbers an id more than 32 past its table): a material
+pushed to an empty node gets ids 1..N in the back-end's emission order, the
+same bytes ``matc compile`` writes for that node id.  On a node that already
+holds fragments, and on each save under ``matc watch``, a fragment identical
+to one held keeps that id; a changed one takes the id its graph position had
+(one m_fragment_create on it); new ones take the lowest free ids; what is
+left over is destroyed.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Optional
+
+from matc.backends.wire import NO_LINK, fragment_create, ordered_fragments
+from matc.ir.fragments import Material
+from matc.verse.session import TABLE_STEP, MaterialNode, Session
+from matc.verse.transport import fail
+
+
+@dataclass
+class Layout:
+    """A material placed on a node: its commands by fragment id, and which
+    graph fragment has which id (what the next save is matched against)."""
+    node_id: int
+    slots: dict = field(default_factory=dict)       # frag id -> m_fragment_create bytes
+    by_graph: dict = field(default_factory=dict)    # graph id -> frag id
+
+
+def _content(command: bytes) -> bytes:
+    """A command without its fragment id: what two equal fragments share."""
+    return command[:5] + command[7:]
+
+
+def place(material: Material, node_id: int, held: dict, previous: Optional[Layout] = None) -> Layout:
+    """Fragment ids for ``material`` on a node that holds ``held`` (frag id ->
+    bytes); ``previous``: the layout of the last push, whose graph ids a
+    changed fragment keeps."""
+    by_content: dict[bytes, list[int]] = {}
+    for fid in sorted(held):
+        by_content.setdefault(_content(held[fid]), []).append(fid)
+    prev = previous.by_graph if previous is not None and previous.node_id == node_id else {}
+    reserved = set(held) | set(prev.values())
+    claimed: set[int] = set()
+    out = Layout(node_id)
+    next_free = 1
+
+    for gid, frag in ordered_fragments(material):
+        key = _content(fragment_create(node_id, 0, frag, out.by_graph))
+        fid = None
+        p = prev.get(gid)
+        if p is not None and p not in claimed and p in held and _content(held[p]) == key:
+            fid = p
+        if fid is None:
+            fid = next((c for c in by_content.get(key, ()) if c not in claimed), None)
+        if fid is None and p is not None and p not in claimed:
+            fid = p                                   # changed in place
+        if fid is None:
+            while next_free in reserved or next_free in claimed:
+                next_free += 1
+            fid = next_free
+        if fid >= NO_LINK:      # pragma: no cover - E209 keeps materials below 65535 fragments
+            raise fail("E943", f"material {material.name!r} needs more fragment ids than a node has")
+        claimed.add(fid)
+        out.by_graph[gid] = fid
+        out.slots[fid] = fragment_create(node_id, fid, frag, out.by_graph)
+    return out
+
+
+def differences(layout: Layout, held: dict) -> tuple[list[int], list[int]]:
+    """(ids to create, ids to destroy) to make ``held`` into the layout."""
+    create = sorted(f for f, cmd in layout.slots.items() if held.get(f) != cmd)
+    destroy = sorted(f for f in held if f not in layout.slots)
+    return create, destroy
+
+
+@dataclass
+class Pushed:
+    node_id: int
+    fragments: int
+    sent: int                 # commands sent (creates and destroys)
+    rounds: int               # passes needed until the echo agreed
+    seconds: float
+
+
+def push(session: Session, node: MaterialNode, layout: Layout, *, verify: bool = True,
+         limit: Optional[float] = None) -> Pushed:
+    """push_all of one node."""
+    return push_all(session, [(node, layout)], verify=verify, limit=limit)[0]
+
+
+def push_all(session: Session, work: list, *, verify: bool = True, limit: Optional[float] = None) -> list[Pushed]:
+    """For each (node, layout): send what the node lacks until the server's
+    echo holds exactly ``layout.slots``; with ``verify``, prove it with a
+    fresh subscription (the server sends all the node holds).  E943 when a
+    node does not converge within 20 rounds or ``limit`` seconds without
+    progress.  All nodes go at once, so the round trips are shared."""
+    t0 = time.monotonic()
+    limit = session.timeout if limit is None else limit
+    sent = {id(n): 0 for n, _ in work}
+    rounds = 0
+    todo = list(work)
+    done_at = {}
+    while todo and rounds < 20:
+        rounds += 1
+        for node, layout in todo:
+            sent[id(node)] += _send_round(session, node, layout)
+        _settle(session, todo, limit)
+        if verify:
+            agreed = [(n, lay) for n, lay in todo if n.slots == lay.slots]
+            session.read_back([n for n, _ in agreed], lambda: all(n.slots == lay.slots for n, lay in agreed), limit)
+        now = time.monotonic()
+        for node, layout in todo:
+            if node.slots == layout.slots:
+                done_at[id(node)] = (rounds, now - t0)
+        todo = [(n, lay) for n, lay in todo if n.slots != lay.slots]
+    for node, layout in todo:
+        create, destroy = differences(layout, node.slots)
+        raise fail("E943", f"node {node.node_id} ({node.name!r}) does not hold what was sent after "
+                           f"{rounds} rounds: {len(create)} fragments differ or are missing, "
+                           f"{len(destroy)} are extra (ids {_ids(create + destroy)})")
+    return [Pushed(n.node_id, len(lay.slots), sent[id(n)], *done_at[id(n)]) for n, lay in work]
+
+
+def _ids(ids: list[int]) -> str:
+    shown = ", ".join(str(i) for i in ids[:8])
+    return shown + (", ..." if len(ids) > 8 else "")
+
+
+def _send_round(session: Session, node: MaterialNode, layout: Layout) -> int:
+    """One pass of creates (in id order, never further past the server's
+    table than it accepts in place) and destroys; the number of commands."""
+    create, destroy = differences(layout, node.slots)
+    t = session.transport
+    sent = 0
+    for fid in create:
+        # On a lossy path commands may arrive out of order; keep each id within
+        # 32 of the table the server is known to have, so none is renumbered.
+        if t.lossy:
+            session.wait(lambda: fid < node.table_size() + TABLE_STEP - 1 or fid <= _top(node) + 1,
+                         "waiting for the server's table to grow", session.timeout)
+        session.send_fragment(node, fid, layout.slots[fid])
+        sent += 1
+        if len(t.queue) > 64:
+            session.pump(0)
+    for fid in destroy:
+        session.send_fragment(node, fid, None)
+        sent += 1
+    return sent
+
+
+def _top(node: MaterialNode) -> int:
+    return max(node.slots) if node.slots else 0
+
+
+def _settle(session: Session, work: list, limit: float) -> None:
+    """Pump until every echo matches and the server is quiet, or the server
+    has been quiet a while with nothing left to send (what is still missing
+    goes in the next round), or nothing has changed for ``limit`` s."""
+    last = time.monotonic()
+    seen = [n.changed_at for n, _ in work]
+    while True:
+        session.pump(0.01)
+        now = time.monotonic()
+        changed = [n.changed_at for n, _ in work]
+        if changed != seen:
+            seen, last = changed, now
+        quiet = now - session.transport.last_in
+        if session.settled() and all(n.slots == lay.slots for n, lay in work):
+            return
+        if session.settled() and quiet > 0.3:
+            return
+        if now - last > limit:
+            return
