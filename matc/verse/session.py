@@ -12,7 +12,6 @@ from typing import Callable, Optional
 
 from matc.backends.wire import NODE_TYPE_MATERIAL
 from matc.diagnostics import Diagnostic
-from matc.ir.fragments import Fragment
 from matc.verse import codec
 from matc.verse.transport import DEFAULT_PORT, Transport, VerseError, fail
 

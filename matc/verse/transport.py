@@ -17,7 +17,7 @@ import socket
 import struct
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Optional
 
 from matc.diagnostics import Diagnostic, MatcError, diag
@@ -99,6 +99,7 @@ class Transport:
         self.avatar = 0
         self.out_id = 2
         self.in_expected = 2
+        self.seen_data = False
         self.queue: deque = deque()
         self.generation: dict = {}
         self._gen = 0
@@ -348,9 +349,14 @@ class Transport:
                                                                f"expected {self.in_expected}; dropped"))
             return []
         now = time.monotonic()
+        first = not self.seen_data
+        self.seen_data = True
         for missing in range(self.in_expected, pid):
-            self.stats.gaps_in += 1
-            self.lossy = True
+            # The reference server's first data datagram is id 3, not 2: a
+            # NAK for an id never sent is ignored, so ask, but it is no loss.
+            if not (first and missing == 2):
+                self.stats.gaps_in += 1
+                self.lossy = True
             self.naks[missing] = (now, 3)
         self.in_expected = pid + 1
         self.naks.pop(pid, None)
