@@ -27,7 +27,7 @@ VERSION = 6                 # protocol release (V_RELEASE_NUMBER)
 DEFAULT_PORT = 4950
 MAX_DATAGRAM = 1500
 WINDOW_BYTES = 100_000      # unacknowledged command bytes in flight, as the reference
-RESEND_AFTER = 0.25         # s without an ACK before a datagram's commands go again
+RESEND_AFTER = 0.25         # s without an ACK (at least; 4 round trips) before a datagram's commands go again
 ACK_REPEATS = 3
 KEEPALIVE = 1.0             # s of silence before an empty datagram goes out
 HANDSHAKE_RESEND = 0.25     # s between re-sends of a handshake stage
@@ -100,6 +100,7 @@ class Transport:
         self.out_id = 2
         self.in_expected = 2
         self.seen_data = False
+        self.rtt = 0.05                     # smoothed seconds from a datagram to its ACK
         self.queue: deque = deque()
         self.generation: dict = {}
         self._gen = 0
@@ -285,6 +286,10 @@ class Transport:
                 return
 
     def _datagram(self, body: bytes, carried: list, now: float) -> None:
+        if not body:
+            # Never an empty datagram (receivers drop those as runts and the id
+            # looks lost): repeat the ACK of the last datagram received.
+            body = codec.ack((self.in_expected - 1) & 0xFFFFFFFF)
         pid = self.out_id
         self.out_id = (self.out_id + 1) & 0xFFFFFFFF or 1
         if carried:
@@ -318,7 +323,8 @@ class Transport:
                 self.queue.appendleft((addr, gen, cmd))
 
     def _resend_stale(self, now: float) -> None:
-        for pid in [p for p, s in self.unacked.items() if now - s.at > RESEND_AFTER]:
+        after = min(max(RESEND_AFTER, 4 * self.rtt), 2.0)
+        for pid in [p for p, s in self.unacked.items() if now - s.at > after]:
             self.stats.resent += 1
             self._requeue(self.unacked.pop(pid))
 
@@ -369,6 +375,7 @@ class Transport:
                 sent = self.unacked.pop(ev.packet_id, None)
                 if sent is not None:
                     self.unacked_bytes -= sent.size
+                    self.rtt = 0.875 * self.rtt + 0.125 * (now - sent.at)
             elif isinstance(ev, codec.Nak):
                 self.stats.naks_in += 1
                 self.lossy = True
