@@ -1,0 +1,222 @@
+"""matc watch: push a material, then on every save send only the difference."""
+from __future__ import annotations
+
+import os
+import time
+
+import click
+
+from matc.commands.common import show
+from matc.commands.options import color_option
+from matc.commands.verse_common import compile_materials, open_session, server_options
+
+POLL = 0.02        # s between looks at the file (and turns of the session)
+
+
+@click.command("watch")
+@click.argument("file", type=click.Path(dir_okay=False))
+@server_options
+@click.option("--node", "node_name", help="The node's name on the server (one material only).")
+@click.option("--force", is_flag=True, help="When another client changes one of the node's fragments, "
+                                            "send matc's back at once (default: keep theirs and warn).")
+@click.option("-v", "--verbose", is_flag=True, help="Print what each save sent: commands, and how long until "
+                                                    "the server's echo agreed.")
+@click.option("--once", is_flag=True, hidden=True, help="Stop after the first push (tests).")
+@color_option
+def command(file, server, timeout, node_name, force, verbose, once, color):
+    """Push the materials of FILE to the Verse server, then watch FILE: on
+    each save recompile and send only what changed (an unchanged fragment
+    keeps its id, a changed one is one m_fragment_create on its id, removed
+    ones are destroyed, new ones take free ids).  A save with errors leaves
+    the server's material as it was.  Edits by other clients are kept, with a
+    warning (W944), unless --force.  A lost server is reconnected to, and
+    what it lacks sent again.  Stops on SIGINT or SIGTERM (exit 128 + n)
+    after sending connect_terminate.
+
+    Exit status: 1 the first compile has errors, 2 usage or no server.
+    """
+    from matc.system.atomic import signals_raise
+    program, _ = compile_materials([file], color)
+    if program is None:
+        raise SystemExit(1)
+    if node_name is not None and len(program.materials) != 1:
+        raise click.UsageError(f"--node names one node, but {file} has {len(program.materials)} materials")
+    with signals_raise():
+        _Watcher(file, server, timeout, node_name, force, verbose, color).run(program, once)
+
+
+class _Watcher:
+    def __init__(self, file, server, timeout, node_name, force, verbose, color):
+        self.file, self.server, self.timeout = file, server, timeout
+        self.node_name, self.force, self.verbose, self.color = node_name, force, verbose, color
+        self.session = None
+        self.layouts = {}           # node name -> sync.Layout last sent
+        self.materials = {}         # node name -> Material last compiled without errors
+
+    def say(self, text: str) -> None:
+        click.echo(f"matc watch: {text}", err=True)
+
+    def run(self, program, once: bool) -> None:
+        self._adopt(program)
+        stamp = _stamp(self.file)
+        try:
+            self._connect()
+            if once:
+                return
+            while True:
+                self._turn()
+                now_stamp = _stamp(self.file)
+                if now_stamp != stamp:
+                    stamp = now_stamp
+                    self._saved(time.monotonic())
+        finally:
+            if self.session is not None:
+                self.session.close("matc watch: stopped")
+
+    def _adopt(self, program) -> None:
+        self.materials = {(self.node_name or m.name): m for m in program.materials}
+
+    # ------------------------------------------------------------------ the session
+
+    def _connect(self) -> None:
+        """Connect, find or create the nodes, and send what they lack."""
+        from matc.verse import sync
+        self.session = s = open_session(self.server, self.timeout)
+        names = list(self.materials)
+        found = {n: s.find(n) for n in names}
+        missing = [n for n, node in found.items() if node is None]
+        for node in s.create(missing) if missing else []:
+            found[node.name] = node
+        for node in found.values():
+            if not node.subscribed:
+                s.subscribe(node)
+        s.wait(s.settled, "reading the nodes")
+        work = []
+        for name, m in self.materials.items():
+            node = found[name]
+            prev = self.layouts.get(name)
+            self.layouts[name] = sync.place(m, node.node_id, node.slots, prev)
+            work.append((node, self.layouts[name]))
+        results = sync.push_all(s, work)
+        self.nodes = found
+        for node in found.values():
+            node.foreign.clear()
+        show(s.diagnostics, self.color)
+        s.diagnostics.clear()
+        for (node, layout), r in zip(work, results):
+            self.say(f"{node.name}: node {node.node_id}, {r.fragments} fragments, {r.sent} commands, read back "
+                     "identical; watching for saves")
+
+    def _turn(self) -> None:
+        from matc.verse.transport import VerseError
+        try:
+            self.session.pump(POLL)
+            self._foreign()
+        except VerseError as e:
+            self._reconnect(e)
+
+    def _reconnect(self, why) -> None:
+        from matc.verse.transport import VerseError
+        self.say(f"{why}; reconnecting")
+        self.session.close("matc watch: reconnecting")
+        self.session = None
+        while True:
+            try:
+                self._connect()
+                self.say("reconnected; the nodes hold the material again")
+                return
+            except VerseError as e:
+                if self.session is not None:
+                    self.session.close()
+                    self.session = None
+                self.say(f"{e}; trying again in 1 s")
+                time.sleep(1.0)
+
+    def _foreign(self) -> None:
+        from matc.diagnostics import diag
+        for name, node in self.nodes.items():
+            if not node.foreign:
+                continue
+            changed = sorted({fid for fid, _ in node.foreign})
+            node.foreign.clear()
+            layout = self.layouts[name]
+            if self.force:
+                for fid in changed:
+                    self.session.send_fragment(node, fid, layout.slots.get(fid))
+                what = "sent matc's fragments back (--force)"
+            else:
+                what = "keeping theirs (--force would send matc's back)"
+            show([diag("W944", f"node {node.node_id} ({name!r}): another client changed fragment"
+                               f"{'s' if len(changed) > 1 else ''} {', '.join(map(str, changed[:8]))}"
+                               f"{', ...' if len(changed) > 8 else ''}; {what}")], self.color)
+
+    # ------------------------------------------------------------------ a save
+
+    def _saved(self, seen: float) -> None:
+        from matc.verse import sync
+        from matc.verse.transport import VerseError
+        program, diags = compile_materials([self.file], self.color)
+        if program is None:
+            names = ", ".join(self.materials)
+            self.say(f"{self.file} has errors; the server keeps {names} as it was")
+            return
+        if not program.materials:
+            # An editor's save caught half-way (an empty file) is not a request to empty the nodes.
+            self.say(f"{self.file} has no material now; the server keeps {', '.join(self.materials)} as it was")
+            return
+        self._adopt(program)
+        unknown = [n for n in self.materials if n not in self.layouts]
+        if unknown:
+            self.say(f"new material{'s' if len(unknown) > 1 else ''} {', '.join(unknown)}: pushing")
+            self._connect_new(unknown)
+        for name, m in self.materials.items():
+            node = self.nodes[name]
+            prev = self.layouts[name]
+            layout = sync.place(m, node.node_id, prev.slots, prev)
+            create, destroy = sync.differences(layout, prev.slots)
+            for fid in create:
+                self.session.send_fragment(node, fid, layout.slots[fid])
+            for fid in destroy:
+                self.session.send_fragment(node, fid, None)
+            self.layouts[name] = layout
+            try:
+                self.session.pump(0)
+                agreed = self._echoed(node, layout, create + destroy)
+            except VerseError as e:
+                self._reconnect(e)
+                continue
+            if self.verbose:
+                echo = f"echo after {(agreed - seen) * 1000:.1f} ms" if agreed else "no echo yet"
+                self.say(f"{name}: save sent {len(create) + len(destroy)} command"
+                         f"{'s' if len(create) + len(destroy) != 1 else ''} ({len(create)} m_fragment_create, "
+                         f"{len(destroy)} m_fragment_destroy), {echo}")
+
+    def _connect_new(self, names) -> None:
+        from matc.verse import sync
+        s = self.session
+        for n in names:
+            node = s.find(n) or s.create([n])[0]
+            if not node.subscribed:
+                s.subscribe(node)
+            self.nodes[n] = node
+            self.layouts[n] = sync.place(self.materials[n], node.node_id, {})
+            self.layouts[n].slots.clear()     # nothing sent yet: the save sends it all
+
+    def _echoed(self, node, layout, fids, limit: float = 2.0):
+        """When the server's echo of ``fids`` agreed with ``layout`` (None if not within ``limit`` s)."""
+        deadline = time.monotonic() + limit
+        while True:
+            if all(node.slots.get(f) == layout.slots.get(f) for f in fids):
+                return time.monotonic()
+            if time.monotonic() > deadline:
+                return None
+            self.session.pump(0.002)
+
+
+def _stamp(path: str):
+    """What changes when the file is saved (an editor's rename included)."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return st.st_ino, st.st_mtime_ns, st.st_size
