@@ -1,0 +1,244 @@
+"""matc's Verse client (matc.verse) and matc push / watch / pull, against the
+test-side host (tests/verse) and its lossy proxy; UDP on 127.0.0.1 only."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from cli_support import ROOT, matc
+from matc.backends.wire import material_commands
+from matc.commands.verse_common import ServerAddress, compile_materials
+from matc.verse import codec, crypto, sync
+from matc.verse.session import MaterialNode
+
+STDLIB = sorted((ROOT / "stdlib_materials").glob("*.mat"))
+CREDS = {"MATC_VERSE_USER": "tester", "MATC_VERSE_PASSWORD": "s3cret-pw", "MATC_VERSE_CONFIG": "/nonexistent"}
+ONE = "material m {\n    c = rgb(%s, 0.2, 0.3)\n    output color(front: c * light())\n}\n"
+
+
+def _material(text: str, tmp_path: Path, name="m.mat"):
+    f = tmp_path / name
+    f.write_text(text)
+    program, _ = compile_materials([str(f)])
+    return program.materials[0]
+
+
+# --------------------------------------------------------------------------- pieces
+
+
+def test_rsa_round_trip_and_xor_stream_are_their_own_inverse():
+    k = crypto.KeyPair()
+    block = bytes([0x41]) + os.urandom(62) + b"\0"
+    assert k.decrypt(crypto.modexp(block, k.e, k.n)) == block
+    key = bytes(range(64))
+    dgram = (70).to_bytes(4, "big") + b"\x07\x00\x00\x00\x02"
+    enc = crypto.xor_body(dgram, key)
+    assert enc[:4] == dgram[:4] and enc != dgram
+    # byte j >= 4 is XORed with K[(j + K[id mod 64]) mod 64]
+    assert enc[4] == dgram[4] ^ key[(4 + key[70 % 64]) % 64]
+    assert crypto.xor_body(enc, key) == dgram
+
+
+@pytest.mark.parametrize("body", [
+    b"\x44\x00\x00\x00\x01\x00",                     # cut inside m_fragment_create
+    b"\x63rest",                                     # unknown command id
+    b"\x13\x00\x00\x00\x01" + b"n" * 600,            # node_name_set without terminator in the datagram
+    b"\x0a\x00\x00",                                 # node_create cut short
+])
+def test_hostile_bodies_are_w942_never_an_exception(body):
+    events, diags = codec.read_body(b"\0\0\0\x05" + body)
+    assert [d.code for d in diags] == ["W942"]
+    assert "dropped" in diags[0].message
+
+
+def test_server_address_parsing():
+    conv = ServerAddress().convert
+    assert conv("example.org", None, None) == ("example.org", 4950)
+    assert conv("127.0.0.1:4951", None, None) == ("127.0.0.1", 4951)
+    assert conv("[::1]:7", None, None) == ("::1", 7)
+    import click
+    for bad in ("host:0", "host:x", ":5"):
+        with pytest.raises(click.BadParameter):
+            conv(bad, None, None)
+
+
+def test_layout_of_a_fresh_node_is_the_compile_back_ends_bytes(tmp_path):
+    m = _material(ONE % "0.1", tmp_path)
+    lay = sync.place(m, 7, {})
+    assert sorted(lay.slots) == list(range(1, len(m.fragments) + 1))
+    assert [lay.slots[k] for k in sorted(lay.slots)] == [c.data for c in material_commands(m, 7)]
+
+
+def test_one_constant_edit_is_one_create_on_its_id(tmp_path):
+    a = sync.place(_material(ONE % "0.1", tmp_path), 3, {})
+    b = sync.place(_material(ONE % "0.5", tmp_path), 3, a.slots, a)
+    create, destroy = sync.differences(b, a.slots)
+    assert len(create) == 1 and destroy == []
+    assert set(b.slots) == set(a.slots)
+
+
+def test_removed_fragments_are_destroyed_and_new_ones_take_free_ids(tmp_path):
+    two = "material m {\n    c = rgb(0.1, 0.2, 0.3) * noise(mapping: view())\n    output color(front: c * light())\n}\n"
+    a = sync.place(_material(two, tmp_path), 3, {})
+    b = sync.place(_material(ONE % "0.1", tmp_path), 3, a.slots, a)
+    create, destroy = sync.differences(b, a.slots)
+    assert destroy and all(f in a.slots for f in destroy)
+    c = sync.place(_material(two, tmp_path), 3, b.slots, b)
+    new = set(c.slots) - set(b.slots)
+    assert new and max(c.slots) <= len(c.slots) + len(destroy)      # dense: holes are reused
+
+
+def test_foreign_echo_is_told_from_our_own(tmp_path):
+    from matc.verse.session import Session
+    s = Session.__new__(Session)
+    s.nodes, s.on_fragment = {}, None
+    node = s.nodes[1] = MaterialNode(1, 1, "m", subscribed=True)
+    ours = b"\x44\x00\x00\x00\x01\x00\x02\x05"          # a view fragment
+    node.ours[2] = [ours]
+    for raw in (ours, b"\x44\x00\x00\x00\x01\x00\x03\x05"):
+        got = codec.read_body(b"\0\0\0\x09" + raw)[0][0]
+        s._fragment(got)
+    assert node.foreign == [(3, b"\x44\x00\x00\x00\x01\x00\x03\x05")]
+    assert set(node.slots) == {2, 3}
+
+
+# --------------------------------------------------------------------------- against the host
+
+
+def test_push_creates_the_node_and_reads_it_back(verse_host, tmp_path):
+    f = tmp_path / "m.mat"
+    f.write_text(ONE % "0.1")
+    r = matc("push", f, "--server", verse_host.server, "-f", "json", env=CREDS, text=True)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
+    (one,) = rep["materials"]
+    assert one["node"] == "m" and one["created"] and one["read_back"] == "identical"
+    m = _material(ONE % "0.1", tmp_path)
+    assert verse_host.fragment_commands("m") == [c.data for c in material_commands(m, one["node_id"])]
+    assert "s3cret" not in r.stdout + r.stderr
+    # a second push finds the node by name and sends nothing
+    r2 = matc("push", f, "--server", verse_host.server, "-f", "json", env=CREDS, text=True)
+    assert r2.returncode == 0, r2.stderr
+    again = json.loads(r2.stdout)["materials"][0]
+    assert again["node_id"] == one["node_id"] and not again["created"] and again["commands"] == 0
+
+
+def test_push_of_the_stdlib_through_a_lossy_proxy_converges(verse_host, lossy_proxy):
+    r = matc("push", *STDLIB, "--server", lossy_proxy.server, "-f", "json", "--timeout", "10", env=CREDS, text=True)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
+    program, _ = compile_materials([str(p) for p in STDLIB])
+    for m, got in zip(program.materials, rep["materials"]):
+        assert verse_host.fragment_commands(m.name) == [c.data for c in material_commands(m, got["node_id"])]
+    assert sum(lossy_proxy.stats[k] for k in ("up_dropped", "down_dropped")) > 0
+
+
+def test_no_server_is_e940_within_the_timeout(tmp_path):
+    f = tmp_path / "m.mat"
+    f.write_text(ONE % "0.1")
+    mute = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)      # bound, never answers
+    mute.bind(("127.0.0.1", 0))
+    try:
+        t = time.monotonic()
+        r = matc("push", f, "--server", f"127.0.0.1:{mute.getsockname()[1]}", "--timeout", "0.8", env=CREDS, text=True)
+        assert time.monotonic() - t < 5
+    finally:
+        mute.close()
+    assert r.returncode == 2
+    assert "[E940]" in r.stderr and "within 0.8 s" in r.stderr and "internal" not in r.stderr
+
+
+def test_wrong_password_is_e941(verse_host_factory, tmp_path):
+    host = verse_host_factory(accounts={"tester": "right"})
+    f = tmp_path / "m.mat"
+    f.write_text(ONE % "0.1")
+    r = matc("push", f, "--server", host.server, "--timeout", "2", env=CREDS, text=True)
+    assert r.returncode == 2
+    assert "[E941]" in r.stderr and "tester" in r.stderr and "s3cret" not in r.stderr
+
+
+def test_a_config_file_others_can_read_is_refused(verse_host, tmp_path):
+    conf = tmp_path / "verse.toml"
+    conf.write_text('user = "u"\npassword = "hunter2"\n')
+    conf.chmod(0o644)
+    f = tmp_path / "m.mat"
+    f.write_text(ONE % "0.1")
+    r = matc("push", f, "--server", verse_host.server, env={"MATC_VERSE_CONFIG": str(conf)}, text=True)
+    assert r.returncode == 2 and "[E945]" in r.stderr and "chmod 600" in r.stderr
+    assert "hunter2" not in r.stderr
+    conf.chmod(0o600)
+    os.environ.pop("MATC_VERSE_USER", None)
+    r = matc("push", f, "--server", verse_host.server, env={"MATC_VERSE_CONFIG": str(conf)}, text=True)
+    assert r.returncode == 0, r.stderr
+    assert ("connect", "u") in verse_host.events
+
+
+@pytest.mark.parametrize("mode", ["malformed", "huge_ids", "unrepresentable"])
+def test_hostile_server_data_is_a_diagnostic(verse_host, mode, tmp_path):
+    verse_host.create_material("evil")
+    verse_host.mode = mode
+    r = matc("pull", "--server", verse_host.server, "--node", "evil", "-o", tmp_path / "out", "--timeout", "2",
+             env=CREDS, text=True)
+    assert "internal error" not in r.stderr and "Traceback" not in r.stderr
+    assert r.returncode in (0, 1, 2)
+    assert "[W942]" in r.stderr or "[E2" in r.stderr, r.stderr
+
+
+def test_pull_writes_source_that_compiles_back_to_the_same_bytes(verse_host, tmp_path):
+    f = tmp_path / "m.mat"
+    f.write_text(ONE % "0.25")
+    assert matc("push", f, "--server", verse_host.server, env=CREDS).returncode == 0
+    out = tmp_path / "pulled"
+    r = matc("pull", "--server", verse_host.server, "--all", "-o", out, env=CREDS, text=True)
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["m.mat"]
+    a = _material(ONE % "0.25", tmp_path)
+    b = compile_materials([str(out / "m.mat")])[0].materials[0]
+    assert [c.data for c in material_commands(a, 1)] == [c.data for c in material_commands(b, 1)]
+
+
+def test_dry_run_prints_the_commands_and_connects_to_nothing(tmp_path):
+    f = tmp_path / "m.mat"
+    f.write_text(ONE % "0.1")
+    r = matc("push", f, "--server", "127.0.0.1:9", "--dry-run", text=True)
+    assert r.returncode == 0
+    assert "\n44 00000000 0001 00 " in r.stdout        # m_fragment_create, node 0 (the server's), id 1, color
+
+
+def test_watch_sends_one_command_per_constant_edit_and_stops_on_sigterm(verse_host, tmp_path):
+    f = tmp_path / "m.mat"
+    f.write_text(ONE % "0.1")
+    env = {**os.environ, **CREDS, "PYTHONPATH": str(ROOT)}
+    p = subprocess.Popen([sys.executable, "-m", "matc", "watch", str(f), "--server", verse_host.server, "-v"],
+                         stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        assert verse_host.wait_until(lambda h: len(h.material_nodes().get("m", {})) == 4, timeout=60)
+        time.sleep(0.3)
+        before = verse_host.received["m_fragment_create"]
+        f.write_text(ONE % "0.5")
+        assert verse_host.wait_until(lambda h: h.received["m_fragment_create"] > before, timeout=30)
+        time.sleep(0.3)
+        assert verse_host.received["m_fragment_create"] - before == 1
+        f.write_text("material m {\n    c = rgb(0.5,\n}\n")          # a save with errors
+        time.sleep(0.5)
+        verse_host.edit_fields("m", 1, red=0.9)                       # another client
+        time.sleep(0.5)
+        assert verse_host.material_nodes()["m"][1][1]["red"] == 0.9     # theirs kept
+        p.send_signal(signal.SIGTERM)
+        err = p.communicate(timeout=20)[1]
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 128 + signal.SIGTERM, err
+    assert "1 command (1 m_fragment_create" in err
+    assert "the server keeps m as it was" in err
+    assert "[W944]" in err
+    assert verse_host.wait_until(lambda h: h.received["connect_terminate"] >= 1, timeout=5)
