@@ -151,7 +151,16 @@ class Session:
         for node in self.nodes.values():
             if node.name is None and not node.subscribed:
                 self.subscribe(node)
-        self.wait(lambda: all(n.name is not None for n in self.nodes.values()), "reading node names")
+        deadline = time.monotonic() + self.timeout
+        while any(n.name is None for n in self.nodes.values()):
+            self.pump(0.01)
+            if time.monotonic() > deadline or (self.settled() and time.monotonic() - self.transport.last_in > 0.5):
+                break
+        for node_id in [i for i, n in self.nodes.items() if n.name is None]:
+            # A node that never says its name cannot be found by name: left out.
+            self.diagnostics.append(codec._bad(self.transport.peer_text,
+                                               f"material node {node_id} sent no name; left out"))
+            del self.nodes[node_id]
         return self.nodes
 
     def find(self, name: str) -> Optional[MaterialNode]:
