@@ -69,7 +69,7 @@ def test_unknown_names_are_attribute_errors():
 
 def test_every_code_has_an_exit_class():
     assert {c.exit_class for c in CODES.values()} <= {INPUT, TROUBLE, READ}
-    assert {c for c, v in CODES.items() if v.exit_class == TROUBLE} == {"E702", "E703", "E900", "E901", "E902", "E930"}
+    assert {c for c, v in CODES.items() if v.exit_class == TROUBLE} == {"E702", "E703", "E900", "E901", "E902", "E930", "E940", "E941", "E943", "E945"}
     assert [c for c, v in CODES.items() if v.exit_class == READ] == ["E112"]
 
 

@@ -33,7 +33,7 @@ def command(server, timeout, node_names, pull_all, out_dir, color):
     from matc.diagnostics import exit_status
     from matc.ir.fragments import Material
     from matc.system.atomic import signals_raise, write_atomic
-    from matc.verse.transport import fail
+    from matc.verse.session import no_such_node
     directory = Path(out_dir)
     diags = []
     with signals_raise(), open_session(server, timeout) as session:
@@ -44,7 +44,7 @@ def command(server, timeout, node_names, pull_all, out_dir, color):
         wanted = list(by_name.values()) if pull_all else []
         for name in node_names:
             if name not in by_name:
-                raise fail("E901", f"the server has no material node called {name!r}")
+                raise no_such_node(server, name)
             wanted.append(by_name[name])
         session.wait(session.settled, "reading the nodes")
         diags += session.diagnostics

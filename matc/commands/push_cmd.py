@@ -30,16 +30,17 @@ def command(files, server, timeout, node_name, dry_run, fmt, verbose, color):
     errors (nothing is sent), 2 usage, no server, refused or a read-back that
     disagrees (see matc-push(1)).
     """
+    from matc.diagnostics import exit_status
     program, diags = compile_materials(files, color)
     if program is None:
-        raise SystemExit(1)
+        raise SystemExit(exit_status(diags))
     materials = list(program.materials)
     if node_name is not None and len(materials) != 1:
         raise click.UsageError(f"--node names one node, but the input has {len(materials)} materials")
     names = [node_name if node_name is not None else m.name for m in materials]
     if dry_run:
         _dry_run(materials, names)
-        raise SystemExit(0)
+        raise SystemExit(exit_status(diags))
     from matc.system.atomic import signals_raise
     from matc.verse import sync
     report = {"server": f"{server[0]}:{server[1]}", "materials": []}
@@ -68,6 +69,7 @@ def command(files, server, timeout, node_name, dry_run, fmt, verbose, color):
                                    "naks_received": st.naks_in, "gaps": st.gaps_in}
             report["command_bytes"] = st.command_bytes_out
             show(session.diagnostics, color)
+            diags = list(diags) + list(session.diagnostics)
     if fmt == "json":
         click.echo(json.dumps(report, indent=2, sort_keys=True))
     else:
@@ -79,7 +81,7 @@ def command(files, server, timeout, node_name, dry_run, fmt, verbose, color):
             d = report["datagrams"]
             click.echo(f"connect {report['connect_seconds'] * 1000:.0f} ms; {d['sent']} datagrams sent "
                        f"({d['resent']} re-sent), {d['received']} received", err=True)
-    raise SystemExit(0)
+    raise SystemExit(exit_status(diags))
 
 
 def _dry_run(materials, names) -> None:

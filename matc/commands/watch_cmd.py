@@ -36,9 +36,10 @@ def command(file, server, timeout, node_name, force, verbose, once, color):
     Exit status: 1 the first compile has errors, 2 usage or no server.
     """
     from matc.system.atomic import signals_raise
-    program, _ = compile_materials([file], color)
+    from matc.diagnostics import exit_status
+    program, diags = compile_materials([file], color)
     if program is None:
-        raise SystemExit(1)
+        raise SystemExit(exit_status(diags))
     if node_name is not None and len(program.materials) != 1:
         raise click.UsageError(f"--node names one node, but {file} has {len(program.materials)} materials")
     with signals_raise():
@@ -133,7 +134,7 @@ class _Watcher:
                 time.sleep(1.0)
 
     def _foreign(self) -> None:
-        from matc.diagnostics import diag
+        from matc.verse.session import foreign_edit
         for name, node in self.nodes.items():
             if not node.foreign:
                 continue
@@ -146,9 +147,7 @@ class _Watcher:
                 what = "sent matc's fragments back (--force)"
             else:
                 what = "keeping theirs (--force would send matc's back)"
-            show([diag("W944", f"node {node.node_id} ({name!r}): another client changed fragment"
-                               f"{'s' if len(changed) > 1 else ''} {', '.join(map(str, changed[:8]))}"
-                               f"{', ...' if len(changed) > 8 else ''}; {what}")], self.color)
+            show([foreign_edit(node, changed, what)], self.color)
 
     # ------------------------------------------------------------------ a save
 

@@ -229,6 +229,18 @@ class Session:
                 return
 
 
+def foreign_edit(node: MaterialNode, frag_ids: list[int], what: str) -> Diagnostic:
+    """W944: another client changed ``frag_ids`` of ``node``; ``what`` matc does about it."""
+    from matc.diagnostics import diag
+    ids = ", ".join(map(str, frag_ids[:8])) + (", ..." if len(frag_ids) > 8 else "")
+    return diag("W944", f"node {node.node_id} ({node.name!r}): another client changed fragment"
+                        f"{'s' if len(frag_ids) > 1 else ''} {ids}; {what}")
+
+
+def no_such_node(server, name: str) -> VerseError:
+    return fail("E901", f"Verse server {server[0]}:{server[1]} has no material node called {name!r}")
+
+
 def connect(host: str, port: int = DEFAULT_PORT, *, user: str, password: str, timeout: float = 5.0) -> Session:
     """A session with the Verse server at ``host:port``, logged in as ``user``.
     Raises matc.verse.VerseError (E940: nobody answered within ``timeout`` s;
