@@ -102,7 +102,8 @@ def test_foreign_echo_is_told_from_our_own(tmp_path):
     s.nodes, s.on_fragment = {}, None
     node = s.nodes[1] = MaterialNode(1, 1, "m", subscribed=True)
     ours = b"\x44\x00\x00\x00\x01\x00\x02\x05"          # a view fragment
-    node.ours[2] = [ours]
+    from matc.ir.fragments import View
+    node.ours[2] = [(ours, View())]
     for raw in (ours, b"\x44\x00\x00\x00\x01\x00\x03\x05"):
         got = codec.read_body(b"\0\0\0\x09" + raw)[0][0]
         s._fragment(got)

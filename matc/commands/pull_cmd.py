@@ -46,6 +46,8 @@ def command(server, timeout, node_names, pull_all, out_dir, color):
             if name not in by_name:
                 raise no_such_node(server, name)
             wanted.append(by_name[name])
+        for node in wanted:
+            session.subscribe(node)
         session.wait(session.settled, "reading the nodes")
         diags += session.diagnostics
         texts, taken = [], set()

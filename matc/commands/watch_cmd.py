@@ -143,7 +143,7 @@ class _Watcher:
             layout = self.layouts[name]
             if self.force:
                 for fid in changed:
-                    self.session.send_fragment(node, fid, layout.slots.get(fid))
+                    self.session.send_fragment(node, fid, layout.slots.get(fid), layout.fragments.get(fid))
                 what = "sent matc's fragments back (--force)"
             else:
                 what = "keeping theirs (--force would send matc's back)"
@@ -174,7 +174,7 @@ class _Watcher:
             layout = sync.place(m, node.node_id, prev.slots, prev)
             create, destroy = sync.differences(layout, prev.slots)
             for fid in create:
-                self.session.send_fragment(node, fid, layout.slots[fid])
+                self.session.send_fragment(node, fid, layout.slots[fid], layout.fragments[fid])
             for fid in destroy:
                 self.session.send_fragment(node, fid, None)
             self.layouts[name] = layout

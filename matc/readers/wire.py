@@ -363,3 +363,34 @@ def read_fragment_command(data: bytes, pos: int, *, source: str = "<bytes>",
                                          f"at byte {t.offset} needs {t.need} byte{'s' if t.need != 1 else ''}")
         return r.diags
     return FragmentCommand(node_id, frag_id, frag, r.pos, tuple(r.diags))
+
+
+_FIXED_SIZES = {REAL: 8, ENUM: 1, BOOL: 1, NODE: 4, REF: 2, MATRIX16: 128}
+
+
+def fragment_command_length(data: bytes, pos: int) -> Optional[int]:
+    """How many bytes the m_fragment command at ``data[pos]`` takes, read as
+    :func:`read_fragment_command` reads it but without building the fragment
+    (for commands a client only needs to step over); None when it is cut short."""
+    at = pos + 8
+    if at > len(data):
+        return None
+    ftype = data[pos + 7]
+    if ftype > FragmentType.OUTPUT:
+        return at - pos
+    for wf in wire_fields(FRAGMENT_CLASSES[FragmentType(ftype)]):
+        size = _FIXED_SIZES.get(wf.kind)
+        if size is not None:
+            at += size
+        elif wf.kind == NAME:
+            end = data.find(b"\0", at, at + NAME_MAX_BYTES + 1)
+            at = (end if end >= 0 else at + NAME_MAX_BYTES) + 1
+        else:           # RAMP_POINTS, as _read_fields reads them
+            if at >= len(data):
+                return None
+            count = data[at]
+            at += 1
+            at += 32 * min(count, RAMP_READ_MAX, (len(data) - at) // 32)
+        if at > len(data):
+            return None
+    return at - pos

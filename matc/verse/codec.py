@@ -16,7 +16,7 @@ from typing import Optional, Union
 
 from matc.backends.wire import CMD_FRAGMENT_CREATE, CMD_NODE_CREATE, NODE_TYPE_MATERIAL
 from matc.diagnostics import Diagnostic, Severity
-from matc.readers.wire import FragmentCommand, read_fragment_command
+from matc.readers.wire import FragmentCommand, fragment_command_length, read_fragment_command
 
 CMD_CONNECT, CMD_ACCEPT, CMD_TERMINATE = 0, 1, 2
 CMD_ERROR_MESSAGE = 6
@@ -193,10 +193,16 @@ def _bad(source: str, message: str) -> Diagnostic:
     return Diagnostic(d.code, d.message, d.span, d.notes, Severity.WARNING)
 
 
-def read_body(data: bytes, *, source: str = "server", start: int = 4) -> tuple[list[Event], list[Diagnostic]]:
+def read_body(data: bytes, *, source: str = "server", start: int = 4,
+              known=None, skip=None) -> tuple[list[Event], list[Diagnostic]]:
     """The commands of one decrypted datagram (``data``: the whole datagram,
     its id first).  Never raises; what cannot be read is reported (W942) and
-    ends the body."""
+    ends the body.  ``known(address)``: the (bytes, Fragment) pairs matc sent
+    to that node and fragment id (the first 7 bytes of the command); an echo
+    of exactly those bytes is taken as that fragment without decoding again
+    (they were encoded from a checked graph), anything else is read with the
+    reader's checks.  ``skip(node_id)``: true for a node whose fragments the
+    caller does not keep; they are stepped over, not decoded."""
     events: list[Event] = []
     diags: list[Diagnostic] = []
     b = _Body(data, start)
@@ -204,7 +210,18 @@ def read_body(data: bytes, *, source: str = "server", start: int = 4) -> tuple[l
         at = b.pos
         cmd = b.u8()
         try:
-            ev = _read_command(b, cmd, data, at, source, diags)
+            ev = None
+            if cmd == CMD_FRAGMENT_CREATE and skip is not None and len(data) >= at + 5 \
+                    and skip(_U32.unpack(data[at + 1:at + 5])[0]):
+                n = fragment_command_length(data, at)
+                if n is None:
+                    raise _Short()
+                b.pos = at + n
+                ev = Ignored(cmd)
+            if ev is None and known is not None and cmd == CMD_FRAGMENT_CREATE:
+                ev = _echo(b, data, at, known)
+            if ev is None:
+                ev = _read_command(b, cmd, data, at, source, diags)
         except _Short:
             diags.append(_bad(source, f"command {cmd} at byte {at} of a {len(data)}-byte datagram "
                                       "is cut short; the rest of the datagram is dropped"))
@@ -215,6 +232,15 @@ def read_body(data: bytes, *, source: str = "server", start: int = 4) -> tuple[l
             break
         events.append(ev)
     return events, diags
+
+
+def _echo(b: _Body, data: bytes, at: int, known) -> Optional[Event]:
+    for raw, frag in known(data[at:at + 7]):
+        if data.startswith(raw, at):
+            b.pos = at + len(raw)
+            return FragmentSet(FragmentCommand(_U32.unpack(raw[1:5])[0], _U16.unpack(raw[5:7])[0], frag, b.pos),
+                               raw)
+    return None
 
 
 def _read_command(b: _Body, cmd: int, data: bytes, at: int, source: str, diags) -> Optional[Event]:

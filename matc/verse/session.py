@@ -12,6 +12,7 @@ from typing import Callable, Optional
 
 from matc.backends.wire import NODE_TYPE_MATERIAL
 from matc.diagnostics import Diagnostic
+from matc.ir.fragments import Fragment
 from matc.verse import codec
 from matc.verse.transport import DEFAULT_PORT, Transport, VerseError, fail
 
@@ -26,10 +27,12 @@ class MaterialNode:
     owner: int
     name: Optional[str] = None
     subscribed: bool = False
+    listing: bool = False            # subscribed only to learn the name
     slots: dict = field(default_factory=dict)         # frag id -> the command's bytes, as received
     fragments: dict = field(default_factory=dict)     # frag id -> Fragment
-    ours: dict = field(default_factory=dict)          # frag id -> [bytes or None] sent, not yet echoed
+    ours: dict = field(default_factory=dict)          # frag id -> [(bytes or None, Fragment)] sent, not yet echoed
     foreign: list = field(default_factory=list)       # [(frag id, bytes or None)] others' changes
+    expect: dict = field(default_factory=dict)        # frag id -> (bytes, Fragment) of the layout pushed
     changed_at: float = 0.0
 
     def table_size(self) -> int:
@@ -51,6 +54,22 @@ class Session:
         self.indexed = False
         self.terminated: Optional[str] = None
         self.on_fragment: Optional[Callable] = None
+        transport.known = self._known
+        transport.skip = self._skip
+
+    def _skip(self, node_id: int) -> bool:
+        node = self.nodes.get(node_id)
+        return node is None or not node.subscribed or node.listing
+
+    def _known(self, address: bytes):
+        node = self.nodes.get(int.from_bytes(address[1:5], "big"))
+        if node is None:
+            return ()
+        fid = int.from_bytes(address[5:7], "big")
+        got = [x for x in node.ours.get(fid, ()) if x[0] is not None and x[1] is not None]
+        if fid in node.expect:
+            got.append(node.expect[fid])
+        return got
 
     # ------------------------------------------------------------------ plumbing
 
@@ -118,9 +137,9 @@ class Session:
             node.slots[c.frag_id] = raw
             node.fragments[c.frag_id] = c.fragment
         node.changed_at = time.monotonic()
-        sent = node.ours.get(c.frag_id)
-        if sent and raw in sent:
-            del sent[:sent.index(raw) + 1]
+        sent = [x[0] for x in node.ours.get(c.frag_id, ())]
+        if raw in sent:
+            del node.ours[c.frag_id][:sent.index(raw) + 1]
         else:
             node.foreign.append((c.frag_id, raw))
         if self.on_fragment is not None:
@@ -151,6 +170,7 @@ class Session:
         for node in self.nodes.values():
             if node.name is None and not node.subscribed:
                 self.subscribe(node)
+                node.listing = True
         deadline = time.monotonic() + self.timeout
         while any(n.name is None for n in self.nodes.values()):
             self.pump(0.01)
@@ -161,6 +181,9 @@ class Session:
             self.diagnostics.append(codec._bad(self.transport.peer_text,
                                                f"material node {node_id} sent no name; left out"))
             del self.nodes[node_id]
+        for node in self.nodes.values():
+            if node.listing:
+                self.unsubscribe(node)       # the name is all a listing needs
         return self.nodes
 
     def find(self, name: str) -> Optional[MaterialNode]:
@@ -171,11 +194,11 @@ class Session:
         return None
 
     def subscribe(self, node: MaterialNode) -> None:
-        node.subscribed = True
+        node.subscribed, node.listing = True, False
         self.transport.send(codec.node_subscribe(node.node_id))
 
     def unsubscribe(self, node: MaterialNode) -> None:
-        node.subscribed = False
+        node.subscribed, node.listing = False, False
         self.transport.send(codec.node_subscribe(node.node_id, on=False))
 
     def create(self, names: list[str]) -> list[MaterialNode]:
@@ -206,9 +229,11 @@ class Session:
 
     # ------------------------------------------------------------------ fragments
 
-    def send_fragment(self, node: MaterialNode, frag_id: int, command: Optional[bytes]) -> None:
-        """An m_fragment_create (``command``, its bytes) or, with None, a destroy."""
-        node.ours.setdefault(frag_id, []).append(command)
+    def send_fragment(self, node: MaterialNode, frag_id: int, command: Optional[bytes],
+                      fragment: Optional[Fragment] = None) -> None:
+        """An m_fragment_create (``command``, its bytes, made from ``fragment``)
+        or, with None, a destroy."""
+        node.ours.setdefault(frag_id, []).append((command, fragment))
         self.transport.send(command if command is not None else codec.fragment_destroy(node.node_id, frag_id))
 
     def read_back(self, nodes: list, agreed: Callable[[], bool], limit: Optional[float] = None) -> None:

@@ -29,6 +29,7 @@ class Layout:
     node_id: int
     slots: dict = field(default_factory=dict)       # frag id -> m_fragment_create bytes
     by_graph: dict = field(default_factory=dict)    # graph id -> frag id
+    fragments: dict = field(default_factory=dict)   # frag id -> Fragment
 
 
 def _content(command: bytes) -> bytes:
@@ -68,6 +69,7 @@ def place(material: Material, node_id: int, held: dict, previous: Optional[Layou
         claimed.add(fid)
         out.by_graph[gid] = fid
         out.slots[fid] = fragment_create(node_id, fid, frag, out.by_graph)
+        out.fragments[fid] = frag
     return out
 
 
@@ -105,6 +107,8 @@ def push_all(session: Session, work: list, *, verify: bool = True, limit: Option
     rounds = 0
     todo = list(work)
     done_at = {}
+    for node, layout in work:
+        node.expect = {f: (layout.slots[f], layout.fragments[f]) for f in layout.slots}
     while todo and rounds < 20:
         rounds += 1
         for node, layout in todo:
@@ -143,7 +147,7 @@ def _send_round(session: Session, node: MaterialNode, layout: Layout) -> int:
         if t.lossy:
             session.wait(lambda: fid < node.table_size() + TABLE_STEP - 1 or fid <= _top(node) + 1,
                          "waiting for the server's table to grow", session.timeout)
-        session.send_fragment(node, fid, layout.slots[fid])
+        session.send_fragment(node, fid, layout.slots[fid], layout.fragments[fid])
         sent += 1
         if len(t.queue) > 64:
             session.pump(0)

@@ -110,6 +110,8 @@ class Transport:
         self.naks: dict[int, tuple[float, int]] = {}
         self.last_out = self.last_in = time.monotonic()
         self.closed = False
+        self.known = None                   # set by the session: what it sent, to recognise echoes
+        self.skip = None                    # set by the session: nodes whose fragments it does not keep
 
     # ------------------------------------------------------------------ handshake
 
@@ -366,7 +368,7 @@ class Transport:
             self.naks[missing] = (now, 3)
         self.in_expected = pid + 1
         self.naks.pop(pid, None)
-        events, diags = codec.read_body(data, source=self.peer_text)
+        events, diags = codec.read_body(data, source=self.peer_text, known=self.known, skip=self.skip)
         self.diagnostics.extend(diags)
         out = []
         only_control = True
