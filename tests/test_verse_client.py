@@ -111,6 +111,19 @@ def test_foreign_echo_is_told_from_our_own(tmp_path):
     assert set(node.slots) == {2, 3}
 
 
+def test_a_first_data_datagram_of_id_3_is_no_loss_but_a_later_gap_is():
+    from matc.verse.transport import Transport
+    t = Transport("127.0.0.1", 9, timeout=1)
+    try:
+        t.key = bytes(64)
+        t._receive((3).to_bytes(4, "big") + codec.node_subscribe(5))     # the reference server starts at 3
+        assert not t.lossy and 2 in t.naks                               # asked for, harmlessly
+        t._receive((5).to_bytes(4, "big") + codec.node_subscribe(5))
+        assert t.lossy and 4 in t.naks and t.stats.gaps_in == 1
+    finally:
+        t.sock.close()
+
+
 # --------------------------------------------------------------------------- against the host
 
 
@@ -125,6 +138,7 @@ def test_push_creates_the_node_and_reads_it_back(verse_host, tmp_path):
     m = _material(ONE % "0.1", tmp_path)
     assert verse_host.fragment_commands("m") == [c.data for c in material_commands(m, one["node_id"])]
     assert "s3cret" not in r.stdout + r.stderr
+    assert verse_host.stats["runts"] == 0           # no body-less datagram (a receiver drops those)
     # a second push finds the node by name and sends nothing
     r2 = matc("push", f, "--server", verse_host.server, "-f", "json", env=CREDS, text=True)
     assert r2.returncode == 0, r2.stderr
@@ -243,3 +257,49 @@ def test_watch_sends_one_command_per_constant_edit_and_stops_on_sigterm(verse_ho
     assert "the server keeps m as it was" in err
     assert "[W944]" in err
     assert verse_host.wait_until(lambda h: h.received["connect_terminate"] >= 1, timeout=5)
+
+
+def _watch(f: Path, host, *extra):
+    env = {**os.environ, **CREDS, "PYTHONPATH": str(ROOT)}
+    return subprocess.Popen([sys.executable, "-m", "matc", "watch", str(f), "--server", host.server, *extra],
+                            stderr=subprocess.PIPE, text=True, env=env)
+
+
+def test_watch_refills_a_restarted_server_and_force_reasserts(verse_host, tmp_path):
+    f = tmp_path / "m.mat"
+    f.write_text(ONE % "0.1")
+    p = _watch(f, verse_host, "--timeout", "1", "--force")
+    try:
+        assert verse_host.wait_until(lambda h: len(h.material_nodes().get("m", {})) == 4, timeout=60)
+        time.sleep(0.3)
+        verse_host.edit_fields("m", 1, red=0.9)                       # --force: matc's comes back
+        assert verse_host.wait_until(lambda h: h.material_nodes()["m"][1][1]["red"] == 0.1, timeout=10)
+        verse_host.restart(keep_nodes=False)
+        assert verse_host.wait_until(lambda h: len(h.material_nodes().get("m", {})) == 4, timeout=30)
+        f.write_text(ONE % "0.75")
+        assert verse_host.wait_until(lambda h: h.material_nodes()["m"][1][1]["red"] == 0.75, timeout=10)
+        p.send_signal(signal.SIGINT)
+        err = p.communicate(timeout=20)[1]
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 128 + signal.SIGINT, err
+    assert "reconnected" in err and "sent matc's fragments back (--force)" in err
+
+
+def test_an_interrupted_push_sends_connect_terminate(verse_host):
+    env = {**os.environ, **CREDS, "PYTHONPATH": str(ROOT)}
+    p = subprocess.Popen([sys.executable, "-m", "matc", "push", *map(str, STDLIB), "--server", verse_host.server],
+                         stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        assert verse_host.wait_until(lambda h: h.received["m_fragment_create"] > 0, timeout=60)
+        p.send_signal(signal.SIGINT)
+        err = p.communicate(timeout=20)[1]
+    finally:
+        if p.poll() is None:
+            p.kill()
+    if p.returncode == 0:
+        pytest.skip("the push finished before the signal")
+    assert p.returncode == 128 + signal.SIGINT, err
+    assert "interrupted by SIGINT" in err and "internal" not in err
+    assert verse_host.wait_until(lambda h: h.received["connect_terminate"] == 1, timeout=5)
