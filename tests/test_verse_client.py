@@ -220,6 +220,14 @@ def test_pull_writes_source_that_compiles_back_to_the_same_bytes(verse_host, tmp
     assert [c.data for c in material_commands(a, 1)] == [c.data for c in material_commands(b, 1)]
 
 
+def test_a_file_with_errors_is_exit_1_and_nothing_is_sent(verse_host, tmp_path):
+    f = tmp_path / "bad.mat"
+    f.write_text("material m {\n    c = rgb(0.1,\n}\n")
+    r = matc("push", f, "--server", verse_host.server, env=CREDS, text=True)
+    assert r.returncode == 1 and "[E1" in r.stderr
+    assert verse_host.stats["contacts"] == 0
+
+
 def test_dry_run_prints_the_commands_and_connects_to_nothing(tmp_path):
     f = tmp_path / "m.mat"
     f.write_text(ONE % "0.1")

@@ -305,7 +305,7 @@ class Transport:
         return [p for p, (t, _) in self.naks.items() if t <= now]
 
     def _control_into(self, body: bytearray, now: float) -> None:
-        for item in list(self.acks)[:40]:
+        for item in list(self.acks)[:200]:       # 1,000 bytes of ACKs at most per datagram
             body += codec.ack(item[0])
             item[1] -= 1
             item[2] = True          # its repeats ride along with later traffic
@@ -389,6 +389,8 @@ class Transport:
                 out.append(ev)
         # A datagram of ACKs alone is acknowledged once, with whatever goes next.
         self.acks.append([pid, 1 if only_control else ACK_REPEATS, only_control])
+        while len(self.acks) > 4096:        # a flood is not followed without bound
+            self.acks.popleft()
         return out
 
     def terminate(self, bye: str = "matc: done") -> None:
