@@ -180,6 +180,23 @@ def test_wrong_password_is_e941(verse_host_factory, tmp_path):
     assert "[E941]" in r.stderr and "tester" in r.stderr and "s3cret" not in r.stderr
 
 
+@pytest.mark.parametrize("mode, code, words", [
+    ("silent", "E940", "no Verse server answered"),
+    ("refuse", "E941", "refused the login"),
+    ("version", "E941", "speaks protocol release 5"),
+    ("huge_ids", "E943", "does not hold what was sent"),        # the read-back never agrees
+])
+def test_a_server_that_will_not_do_is_exit_2_with_its_reason(verse_host, mode, code, words, tmp_path):
+    f = tmp_path / "m.mat"
+    f.write_text(ONE % "0.1")
+    verse_host.mode = mode
+    r = matc("push", f, "--server", verse_host.server, "--timeout", "1", env=CREDS, text=True)
+    assert r.returncode == 2
+    assert f"[{code}]" in r.stderr and words in r.stderr and "internal" not in r.stderr
+    if mode == "huge_ids":
+        assert "[W942]" in r.stderr       # what could not be read is said, also when the push fails
+
+
 def test_a_config_file_others_can_read_is_refused(verse_host, tmp_path):
     conf = tmp_path / "verse.toml"
     conf.write_text('user = "u"\npassword = "hunter2"\n')

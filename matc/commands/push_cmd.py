@@ -42,34 +42,15 @@ def command(files, server, timeout, node_name, dry_run, fmt, verbose, color):
         _dry_run(materials, names)
         raise SystemExit(exit_status(diags))
     from matc.system.atomic import signals_raise
-    from matc.verse import sync
     report = {"server": f"{server[0]}:{server[1]}", "materials": []}
     with signals_raise():
         t0 = time.monotonic()
         with open_session(server, timeout) as session:
-            report["connect_seconds"] = round(time.monotonic() - t0, 4)
-            found = {n: session.find(n) for n in dict.fromkeys(names)}
-            missing = [n for n, node in found.items() if node is None]
-            for node in session.create(missing) if missing else []:
-                found[node.name] = node
-            for node in found.values():
-                if not node.subscribed:
-                    session.subscribe(node)
-            session.wait(session.settled, "reading the nodes")
-            work = [(found[name], sync.place(m, found[name].node_id, found[name].slots))
-                    for m, name in zip(materials, names)]
-            for m, name, got in zip(materials, names, sync.push_all(session, work)):
-                report["materials"].append({
-                    "material": m.name, "node": name, "node_id": got.node_id, "created": name in missing,
-                    "fragments": got.fragments, "commands": got.sent, "rounds": got.rounds,
-                    "seconds": round(got.seconds, 4), "read_back": "identical"})
-            st = session.transport.stats
-            report["seconds"] = round(time.monotonic() - t0, 4)
-            report["datagrams"] = {"sent": st.datagrams_out, "received": st.datagrams_in, "resent": st.resent,
-                                   "naks_received": st.naks_in, "gaps": st.gaps_in}
-            report["command_bytes"] = st.command_bytes_out
-            show(session.diagnostics, color)
-            diags = list(diags) + list(session.diagnostics)
+            try:
+                _push(session, materials, names, report, t0)
+            finally:
+                show(session.diagnostics, color)     # what the server sent that could not be read, also on failure
+                diags = list(diags) + list(session.diagnostics)
     if fmt == "json":
         click.echo(json.dumps(report, indent=2, sort_keys=True))
     else:
@@ -82,6 +63,30 @@ def command(files, server, timeout, node_name, dry_run, fmt, verbose, color):
             click.echo(f"connect {report['connect_seconds'] * 1000:.0f} ms; {d['sent']} datagrams sent "
                        f"({d['resent']} re-sent), {d['received']} received", err=True)
     raise SystemExit(exit_status(diags))
+
+
+def _push(session, materials, names, report, t0) -> None:
+    from matc.verse import sync
+    report["connect_seconds"] = round(time.monotonic() - t0, 4)
+    found = {n: session.find(n) for n in dict.fromkeys(names)}
+    missing = [n for n, node in found.items() if node is None]
+    for node in session.create(missing) if missing else []:
+        found[node.name] = node
+    for node in found.values():
+        if not node.subscribed:
+            session.subscribe(node)
+    session.wait(session.settled, "reading the nodes")
+    work = [(found[name], sync.place(m, found[name].node_id, found[name].slots)) for m, name in zip(materials, names)]
+    for m, name, got in zip(materials, names, sync.push_all(session, work)):
+        report["materials"].append({
+            "material": m.name, "node": name, "node_id": got.node_id, "created": name in missing,
+            "fragments": got.fragments, "commands": got.sent, "rounds": got.rounds,
+            "seconds": round(got.seconds, 4), "read_back": "identical"})
+    st = session.transport.stats
+    report["seconds"] = round(time.monotonic() - t0, 4)
+    report["datagrams"] = {"sent": st.datagrams_out, "received": st.datagrams_in, "resent": st.resent,
+                           "naks_received": st.naks_in, "gaps": st.gaps_in}
+    report["command_bytes"] = st.command_bytes_out
 
 
 def _dry_run(materials, names) -> None:

@@ -21,6 +21,8 @@ from matc.ir.fragments import Material
 from matc.verse.session import TABLE_STEP, MaterialNode, Session
 from matc.verse.transport import fail
 
+MAX_ROUNDS = 8           # passes of send, settle and read back before E943
+
 
 @dataclass
 class Layout:
@@ -99,7 +101,7 @@ def push_all(session: Session, work: list, *, verify: bool = True, limit: Option
     """For each (node, layout): send what the node lacks until the server's
     echo holds exactly ``layout.slots``; with ``verify``, prove it with a
     fresh subscription (the server sends all the node holds).  E943 when a
-    node does not converge within 20 rounds or ``limit`` seconds without
+    node does not converge within MAX_ROUNDS rounds or ``limit`` seconds without
     progress.  All nodes go at once, so the round trips are shared."""
     t0 = time.monotonic()
     limit = session.timeout if limit is None else limit
@@ -109,7 +111,7 @@ def push_all(session: Session, work: list, *, verify: bool = True, limit: Option
     done_at = {}
     for node, layout in work:
         node.expect = {f: (layout.slots[f], layout.fragments[f]) for f in layout.slots}
-    while todo and rounds < 20:
+    while todo and rounds < MAX_ROUNDS:
         rounds += 1
         for node, layout in todo:
             sent[id(node)] += _send_round(session, node, layout)
