@@ -47,15 +47,7 @@ def session(server):
 
 
 def nodes_for(s, names):
-    found = {n: s.find(n) for n in names}
-    missing = [n for n, v in found.items() if v is None]
-    for node in s.create(missing) if missing else []:
-        found[node.name] = node
-    for node in found.values():
-        if not node.subscribed:
-            s.subscribe(node)
-    s.wait(s.settled, "reading the nodes")
-    return found
+    return s.open_nodes(names)[0]
 
 
 def run(server) -> None:

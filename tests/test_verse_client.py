@@ -328,3 +328,22 @@ def test_an_interrupted_push_sends_connect_terminate(verse_host):
     assert p.returncode == 128 + signal.SIGINT, err
     assert "interrupted by SIGINT" in err and "internal" not in err
     assert verse_host.wait_until(lambda h: h.received["connect_terminate"] == 1, timeout=5)
+
+
+def test_watch_pushes_a_material_added_to_the_file(verse_host, tmp_path):
+    f = tmp_path / "m.mat"
+    f.write_text(ONE % "0.1")
+    p = _watch(f, verse_host)
+    try:
+        assert verse_host.wait_until(lambda h: len(h.material_nodes().get("m", {})) == 4, timeout=60)
+        f.write_text(ONE % "0.1" + (ONE % "0.6").replace("material m", "material n"))
+        assert verse_host.wait_until(lambda h: len(h.material_nodes().get("n", {})) == 4, timeout=30)
+        p.send_signal(signal.SIGTERM)
+        err = p.communicate(timeout=20)[1]
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 128 + signal.SIGTERM, err
+    assert "new material n: pushing" in err
+    m = _material((ONE % "0.6").replace("material m", "material n"), tmp_path, "n.mat")
+    assert verse_host.fragment_commands("n") == [c.data for c in material_commands(m, verse_host.node_id("n"))]

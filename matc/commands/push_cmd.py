@@ -68,14 +68,7 @@ def command(files, server, timeout, node_name, dry_run, fmt, verbose, color):
 def _push(session, materials, names, report, t0) -> None:
     from matc.verse import sync
     report["connect_seconds"] = round(time.monotonic() - t0, 4)
-    found = {n: session.find(n) for n in dict.fromkeys(names)}
-    missing = [n for n, node in found.items() if node is None]
-    for node in session.create(missing) if missing else []:
-        found[node.name] = node
-    for node in found.values():
-        if not node.subscribed:
-            session.subscribe(node)
-    session.wait(session.settled, "reading the nodes")
+    found, missing = session.open_nodes(names)
     work = [(found[name], sync.place(m, found[name].node_id, found[name].slots)) for m, name in zip(materials, names)]
     for m, name, got in zip(materials, names, sync.push_all(session, work)):
         report["materials"].append({

@@ -83,15 +83,7 @@ class _Watcher:
         """Connect, find or create the nodes, and send what they lack."""
         from matc.verse import sync
         self.session = s = open_session(self.server, self.timeout)
-        names = list(self.materials)
-        found = {n: s.find(n) for n in names}
-        missing = [n for n, node in found.items() if node is None]
-        for node in s.create(missing) if missing else []:
-            found[node.name] = node
-        for node in found.values():
-            if not node.subscribed:
-                s.subscribe(node)
-        s.wait(s.settled, "reading the nodes")
+        found, _ = s.open_nodes(list(self.materials))
         work = []
         for name, m in self.materials.items():
             node = found[name]
@@ -192,14 +184,11 @@ class _Watcher:
 
     def _connect_new(self, names) -> None:
         from matc.verse import sync
-        s = self.session
-        for n in names:
-            node = s.find(n) or s.create([n])[0]
-            if not node.subscribed:
-                s.subscribe(node)
+        found, _ = self.session.open_nodes(names)
+        for n, node in found.items():
             self.nodes[n] = node
-            self.layouts[n] = sync.place(self.materials[n], node.node_id, {})
-            self.layouts[n].slots.clear()     # nothing sent yet: the save sends it all
+            # what the node holds stands for the last push: the save sends the difference
+            self.layouts[n] = sync.Layout(node.node_id, dict(node.slots))
 
     def _echoed(self, node, layout, fids, limit: float = 2.0):
         """When the server's echo of ``fids`` agreed with ``layout`` (None if not within ``limit`` s)."""

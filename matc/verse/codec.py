@@ -187,7 +187,7 @@ class _Body:
         return raw.decode("utf-8", "replace")
 
 
-def _bad(source: str, message: str) -> Diagnostic:
+def bad_data(source: str, message: str) -> Diagnostic:
     from matc.diagnostics import diag
     d = diag("W942", f"{source}: {message}")
     return Diagnostic(d.code, d.message, d.span, d.notes, Severity.WARNING)
@@ -223,11 +223,11 @@ def read_body(data: bytes, *, source: str = "server", start: int = 4,
             if ev is None:
                 ev = _read_command(b, cmd, data, at, source, diags)
         except _Short:
-            diags.append(_bad(source, f"command {cmd} at byte {at} of a {len(data)}-byte datagram "
+            diags.append(bad_data(source, f"command {cmd} at byte {at} of a {len(data)}-byte datagram "
                                       "is cut short; the rest of the datagram is dropped"))
             break
         if ev is None:
-            diags.append(_bad(source, f"command id {cmd} at byte {at} is not one matc reads; commands "
+            diags.append(bad_data(source, f"command id {cmd} at byte {at} is not one matc reads; commands "
                                       f"carry no length, so the remaining {len(data) - at} bytes are dropped"))
             break
         events.append(ev)

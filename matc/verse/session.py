@@ -125,7 +125,7 @@ class Session:
         if node is None or not node.subscribed:
             return
         if c.frag_id == 0xFFFF:
-            self.diagnostics.append(codec._bad(self.transport.peer_text,
+            self.diagnostics.append(codec.bad_data(self.transport.peer_text,
                                                f"node {c.node_id} sent fragment id 0xFFFF, which names no "
                                                "slot; ignored"))
             return
@@ -178,7 +178,7 @@ class Session:
                 break
         for node_id in [i for i, n in self.nodes.items() if n.name is None]:
             # A node that never says its name cannot be found by name: left out.
-            self.diagnostics.append(codec._bad(self.transport.peer_text,
+            self.diagnostics.append(codec.bad_data(self.transport.peer_text,
                                                f"material node {node_id} sent no name; left out"))
             del self.nodes[node_id]
         for node in self.nodes.values():
@@ -222,6 +222,20 @@ class Session:
             self.rename(node, name)
             self.subscribe(node)
         return made
+
+    def open_nodes(self, names) -> tuple[dict, list]:
+        """The material nodes called ``names`` (found, or created where none
+        is), subscribed, with what the server holds in their mirrors; and the
+        names of those created."""
+        found = {n: self.find(n) for n in dict.fromkeys(names)}
+        missing = [n for n, node in found.items() if node is None]
+        for node in self.create(missing) if missing else []:
+            found[node.name] = node
+        for node in found.values():
+            if not node.subscribed:
+                self.subscribe(node)
+        self.wait(self.settled, "reading the nodes")
+        return found, missing
 
     def rename(self, node: MaterialNode, name: str) -> None:
         node.name = name

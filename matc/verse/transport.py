@@ -142,7 +142,7 @@ class Transport:
                 pid, cmd = _U32.unpack(dgram[:4])[0], dgram[4]
                 if pid == 0 and cmd == codec.CMD_CONNECT and dgram[5] == 1 and hs.stage == 0:
                     if len(dgram) < 143:
-                        self.diagnostics.append(codec._bad(self.peer_text, "a short handshake reply was dropped"))
+                        self.diagnostics.append(codec.bad_data(self.peer_text, "a short handshake reply was dropped"))
                         continue
                     hs.version = dgram[6]
                     if hs.version != VERSION:
@@ -228,7 +228,7 @@ class Transport:
                 raise fail("E940", f"cannot read from Verse server {self.peer_text}: {e.strerror or e}")
             self.stats.datagrams_in += 1
             if len(data) > MAX_DATAGRAM:
-                self.diagnostics.append(codec._bad(self.peer_text, f"a {len(data)}-byte datagram (more than "
+                self.diagnostics.append(codec.bad_data(self.peer_text, f"a {len(data)}-byte datagram (more than "
                                                                    f"{MAX_DATAGRAM}) was dropped"))
                 continue
             got.append(data)
@@ -343,7 +343,7 @@ class Transport:
 
     def _receive(self, dgram: bytes) -> list:
         if len(dgram) < 4:
-            self.diagnostics.append(codec._bad(self.peer_text, f"a {len(dgram)}-byte datagram was dropped"))
+            self.diagnostics.append(codec.bad_data(self.peer_text, f"a {len(dgram)}-byte datagram was dropped"))
             return []
         pid = _U32.unpack(dgram[:4])[0]
         if pid in (0, 1):
@@ -353,7 +353,7 @@ class Transport:
         if pid < self.in_expected and self.in_expected - pid < 1 << 31:
             return []                 # old or repeated: the reference drops it too
         if pid - self.in_expected > 4096:
-            self.diagnostics.append(codec._bad(self.peer_text, f"datagram id {pid} is far past the "
+            self.diagnostics.append(codec.bad_data(self.peer_text, f"datagram id {pid} is far past the "
                                                                f"expected {self.in_expected}; dropped"))
             return []
         now = time.monotonic()
