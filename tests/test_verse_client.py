@@ -146,6 +146,7 @@ def test_push_creates_the_node_and_reads_it_back(verse_host, tmp_path):
     assert again["node_id"] == one["node_id"] and not again["created"] and again["commands"] == 0
 
 
+@pytest.mark.slow
 def test_push_of_the_stdlib_through_a_lossy_proxy_converges(verse_host, lossy_proxy):
     r = matc("push", *STDLIB, "--server", lossy_proxy.server, "-f", "json", "--timeout", "10", env=CREDS, text=True)
     assert r.returncode == 0, r.stderr
@@ -171,6 +172,7 @@ def test_no_server_is_e940_within_the_timeout(tmp_path):
     assert "[E940]" in r.stderr and "within 0.8 s" in r.stderr and "internal" not in r.stderr
 
 
+@pytest.mark.slow
 def test_wrong_password_is_e941(verse_host_factory, tmp_path):
     host = verse_host_factory(accounts={"tester": "right"})
     f = tmp_path / "m.mat"
@@ -180,6 +182,7 @@ def test_wrong_password_is_e941(verse_host_factory, tmp_path):
     assert "[E941]" in r.stderr and "tester" in r.stderr and "s3cret" not in r.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode, code, words", [
     ("silent", "E940", "no Verse server answered"),
     ("refuse", "E941", "refused the login"),
@@ -253,6 +256,7 @@ def test_dry_run_prints_the_commands_and_connects_to_nothing(tmp_path):
     assert "\n44 00000000 0001 00 " in r.stdout        # m_fragment_create, node 0 (the server's), id 1, color
 
 
+@pytest.mark.slow
 def test_watch_sends_one_command_per_constant_edit_and_stops_on_sigterm(verse_host, tmp_path):
     f = tmp_path / "m.mat"
     f.write_text(ONE % "0.1")
@@ -290,6 +294,7 @@ def _watch(f: Path, host, *extra):
                             stderr=subprocess.PIPE, text=True, env=env)
 
 
+@pytest.mark.slow
 def test_watch_refills_a_restarted_server_and_force_reasserts(verse_host, tmp_path):
     f = tmp_path / "m.mat"
     f.write_text(ONE % "0.1")
@@ -312,6 +317,7 @@ def test_watch_refills_a_restarted_server_and_force_reasserts(verse_host, tmp_pa
     assert "reconnected" in err and "sent matc's fragments back (--force)" in err
 
 
+@pytest.mark.slow
 def test_an_interrupted_push_sends_connect_terminate(verse_host):
     env = {**os.environ, **CREDS, "PYTHONPATH": str(ROOT)}
     p = subprocess.Popen([sys.executable, "-m", "matc", "push", *map(str, STDLIB), "--server", verse_host.server],
@@ -330,6 +336,7 @@ def test_an_interrupted_push_sends_connect_terminate(verse_host):
     assert verse_host.wait_until(lambda h: h.received["connect_terminate"] == 1, timeout=5)
 
 
+@pytest.mark.slow
 def test_watch_pushes_a_material_added_to_the_file(verse_host, tmp_path):
     f = tmp_path / "m.mat"
     f.write_text(ONE % "0.1")
