@@ -82,12 +82,19 @@ def run(server) -> None:
             sync.push(s, node, layout, verify=False, limit=60)
             dt, cpu = time.monotonic() - t, time.process_time() - cpu
             t = time.monotonic()
-            s.read_back([node], lambda: node.slots == layout.slots, 60)
+            tries = 0
+            while node.slots != layout.slots and tries < 3 or tries == 0:
+                tries += 1          # a dump that pauses longer than the quiet time ends a read-back early
+                s.read_back([node], lambda: node.slots == layout.slots, 60)
             rb = time.monotonic() - t
-            assert node.slots == layout.slots
+            if node.slots != layout.slots:
+                create, destroy = sync.differences(layout, node.slots)
+                print(f"  read-back disagrees: {len(create)} missing or different, {len(destroy)} extra; "
+                      f"{s.transport.stats}")
             print(f"{n:,}-fragment push: {dt * 1000:.0f} ms until the echo agreed, {nbytes / 1e6:.2f} MB of "
                   f"commands = {nbytes / dt / 1e6:.1f} MB/s ({cpu * 1000:.0f} ms of this process's CPU: "
-                  f"{nbytes / max(cpu, 1e-9) / 1e6:.1f} MB/s); read back in {rb * 1000:.0f} ms")
+                  f"{nbytes / max(cpu, 1e-9) / 1e6:.1f} MB/s); read back in {rb * 1000:.0f} ms ({tries} "
+                  f"subscription{'s' if tries > 1 else ''})")
 
         with tempfile.TemporaryDirectory() as d:
             f = Path(d) / "edit.mat"

@@ -18,6 +18,7 @@ from matc.verse.transport import DEFAULT_PORT, Transport, VerseError, fail
 
 MAX_NODES = 65536          # material nodes tracked at most (a hostile index is not followed further)
 QUIET = 0.12               # s without a datagram: what the server had to say has arrived
+READ_BACK_QUIET = 1.0      # s of silence after which a read-back that disagrees is taken as complete
 TABLE_STEP = 32            # the reference server grows a node's table 32 slots at a time
 
 
@@ -253,7 +254,8 @@ class Session:
     def read_back(self, nodes: list, agreed: Callable[[], bool], limit: Optional[float] = None) -> None:
         """Fresh subscriptions: forget the mirrors and let the server send all
         the nodes hold (unsubscribe and subscribe go in one datagram, in order);
-        pump until ``agreed()`` and the server is quiet, or it has been quiet a while."""
+        pump until ``agreed()`` and the server is quiet, or it has been quiet
+        READ_BACK_QUIET s."""
         for node in nodes:
             self.unsubscribe(node)
             node.slots.clear()
@@ -264,7 +266,9 @@ class Session:
         while time.monotonic() < deadline:
             self.pump(0.01)
             quiet = time.monotonic() - self.transport.last_in
-            if self.settled() and (agreed() or quiet > 0.3):
+            # agreeing ends it at once; a disagreement only after a second of
+            # silence, so that a dump that pauses (a loaded server) is not cut short
+            if self.settled() and (agreed() or quiet > READ_BACK_QUIET):
                 return
 
 
