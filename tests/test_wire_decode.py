@@ -318,3 +318,28 @@ def test_small_fuzz_run():
     stats = fuzz.run(2000, seed=7)
     assert stats.failures == []
     assert stats.inputs >= 2000 and stats.reencoded > 100 and stats.codes["E500"] > 0
+
+
+# --------------------------------------------------------------------------- one command in place (matc.verse)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(materials(), st.integers(0, 40))
+def test_one_command_in_place_reads_as_the_stream_and_its_length_agrees(m, cut):
+    from matc.backends.wire import fragment_create, material_commands
+    from matc.readers.wire import fragment_command_length, read_fragment_command
+    try:
+        cmds = [c.data for c in material_commands(m, 1)]
+    except ValueError:
+        return
+    stream = b"".join(cmds)
+    pos = 0
+    for c in cmds:
+        got = read_fragment_command(stream, pos)
+        assert got.end - pos == len(c) == fragment_command_length(stream, pos)
+        assert fragment_create(1, got.frag_id, got.fragment) == c        # bit for bit (NaN included)
+        pos = got.end
+    short = cmds[0][:max(len(cmds[0]) - 1 - cut, 1)]
+    got = read_fragment_command(short, 0)          # never an exception: E500, or a ramp read short with E500
+    assert [d.code for d in (got if isinstance(got, list) else got.diagnostics)][:1] == ["E500"]
+    assert fragment_command_length(short, 0) is None or fragment_command_length(short, 0) <= len(short)
