@@ -173,6 +173,21 @@ def test_no_server_is_e940_within_the_timeout(tmp_path):
 
 
 @pytest.mark.slow
+def test_a_closed_port_is_e940_at_once(tmp_path):
+    f = tmp_path / "m.mat"
+    f.write_text(ONE % "0.1")
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()                                   # nothing listens there now: ICMP port unreachable
+    t = time.monotonic()
+    r = matc("push", f, "--server", f"127.0.0.1:{port}", "--timeout", "3", env=CREDS, text=True)
+    assert r.returncode == 2 and "[E940]" in r.stderr
+    assert "nothing is listening" in r.stderr or "no Verse server answered" in r.stderr
+    assert time.monotonic() - t < 10
+
+
+@pytest.mark.slow
 def test_wrong_password_is_e941(verse_host_factory, tmp_path):
     host = verse_host_factory(accounts={"tester": "right"})
     f = tmp_path / "m.mat"

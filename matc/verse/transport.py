@@ -32,6 +32,8 @@ ACK_REPEATS = 3
 KEEPALIVE = 1.0             # s of silence before an empty datagram goes out
 HANDSHAKE_RESEND = 0.25     # s between re-sends of a handshake stage
 _U32 = struct.Struct(">I")
+# ICMP "port unreachable" on a connected UDP socket: refused on POSIX, reset on Windows
+_UNREACHABLE = (ConnectionRefusedError, ConnectionResetError)
 
 
 class VerseError(MatcError):
@@ -73,17 +75,17 @@ class Transport:
     """A connected session to ``(host, port)``."""
 
     def __init__(self, host: str, port: int, *, timeout: float):
-        self.peer_text = f"{host}:{port}"
+        self.peer_text = f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
         self.timeout = timeout
         self.stats = Stats()
         self.diagnostics: list[Diagnostic] = []
         self.lossy = False                 # a gap or NAK seen: keep to the strict window
         try:
-            infos = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)
+            infos = socket.getaddrinfo(host, port, socket.AF_UNSPEC, socket.SOCK_DGRAM)
         except (socket.gaierror, UnicodeError) as e:
             raise fail("E940", f"cannot resolve Verse server {host!r}: {getattr(e, 'strerror', None) or e}")
-        self.peer = infos[0][4]
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        family, _, _, _, self.peer = infos[0]
+        self.sock = socket.socket(family, socket.SOCK_DGRAM)
         for opt in (socket.SO_SNDBUF, socket.SO_RCVBUF):
             try:
                 self.sock.setsockopt(socket.SOL_SOCKET, opt, 1 << 20)
@@ -200,7 +202,7 @@ class Transport:
             self.sock.send(data)
         except (BlockingIOError, InterruptedError):
             pass                      # lost, as on the wire; resend covers it
-        except ConnectionRefusedError:
+        except _UNREACHABLE:
             raise fail("E940", f"nothing is listening at {self.peer_text} (port unreachable)")
         except OSError as e:
             raise fail("E940", f"cannot send to Verse server {self.peer_text}: {e.strerror or e}")
@@ -220,7 +222,7 @@ class Transport:
                 data = self.sock.recv(65536)
             except (BlockingIOError, InterruptedError):
                 break
-            except ConnectionRefusedError:
+            except _UNREACHABLE:
                 if not self.key:
                     raise fail("E940", f"nothing is listening at {self.peer_text} (port unreachable)")
                 continue
