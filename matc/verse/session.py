@@ -67,9 +67,13 @@ class Session:
         if node is None:
             return ()
         fid = int.from_bytes(address[5:7], "big")
-        got = [x for x in node.ours.get(fid, ()) if x[0] is not None and x[1] is not None]
-        if fid in node.expect:
-            got.append(node.expect[fid])
+        sent = node.ours.get(fid)
+        expected = node.expect.get(fid)
+        if not sent:
+            return (expected,) if expected is not None else ()
+        got = [x for x in sent if x[1] is not None]       # creates (a destroy has no fragment)
+        if expected is not None:
+            got.append(expected)
         return got
 
     # ------------------------------------------------------------------ plumbing
@@ -138,9 +142,11 @@ class Session:
             node.slots[c.frag_id] = raw
             node.fragments[c.frag_id] = c.fragment
         node.changed_at = time.monotonic()
-        sent = [x[0] for x in node.ours.get(c.frag_id, ())]
-        if raw in sent:
-            del node.ours[c.frag_id][:sent.index(raw) + 1]
+        sent = node.ours.get(c.frag_id)
+        for i, (cmd, _) in enumerate(sent or ()):
+            if cmd == raw:
+                del sent[:i + 1]        # ours, and what we sent before it
+                break
         else:
             node.foreign.append((c.frag_id, raw))
         if self.on_fragment is not None:

@@ -27,7 +27,7 @@ VERSION = 6                 # protocol release (V_RELEASE_NUMBER)
 DEFAULT_PORT = 4950
 MAX_DATAGRAM = 1500
 WINDOW_BYTES = 100_000      # unacknowledged command bytes in flight, as the reference
-RESEND_AFTER = 0.25         # s without an ACK (at least; 4 round trips) before a datagram's commands go again
+RESEND_AFTER = 0.6          # s without an ACK (at least; 6 round trips) before a datagram's commands go again
 ACK_REPEATS = 3
 KEEPALIVE = 1.0             # s of silence before an empty datagram goes out
 HANDSHAKE_RESEND = 0.25     # s between re-sends of a handshake stage
@@ -327,7 +327,7 @@ class Transport:
                 self.queue.appendleft((addr, gen, cmd))
 
     def _resend_stale(self, now: float) -> None:
-        after = min(max(RESEND_AFTER, 4 * self.rtt), 2.0)
+        after = min(max(RESEND_AFTER, 6 * self.rtt), 3.0)
         for pid in [p for p, s in self.unacked.items() if now - s.at > after]:
             self.stats.resent += 1
             self._requeue(self.unacked.pop(pid))
