@@ -35,13 +35,12 @@ class MaterialNode:
     foreign: list = field(default_factory=list)       # [(frag id, bytes or None)] others' changes
     expect: dict = field(default_factory=dict)        # frag id -> (bytes, Fragment) of the layout pushed
     changed_at: float = 0.0
+    high: int = -1                                    # the highest fragment id the server has echoed
 
     def table_size(self) -> int:
-        """What the server's table holds at least (a lower bound from the echoes)."""
-        if not self.slots:
-            return 0
-        top = max(self.slots) + 1
-        return -(-top // TABLE_STEP) * TABLE_STEP
+        """What the server's table holds at least (a lower bound from the
+        echoes: its table grows 32 slots at a time and never shrinks)."""
+        return -(-(self.high + 1) // TABLE_STEP) * TABLE_STEP
 
 
 class Session:
@@ -141,6 +140,8 @@ class Session:
         else:
             node.slots[c.frag_id] = raw
             node.fragments[c.frag_id] = c.fragment
+            if c.frag_id > node.high:
+                node.high = c.frag_id
         node.changed_at = time.monotonic()
         sent = node.ours.get(c.frag_id)
         for i, (cmd, _) in enumerate(sent or ()):

@@ -147,7 +147,7 @@ def _send_round(session: Session, node: MaterialNode, layout: Layout) -> int:
         # On a lossy path commands may arrive out of order; keep each id within
         # 32 of the table the server is known to have, so none is renumbered.
         if t.lossy:
-            session.wait(lambda: fid < node.table_size() + TABLE_STEP - 1 or fid <= _top(node) + 1,
+            session.wait(lambda: fid < node.table_size() + TABLE_STEP - 1,
                          "waiting for the server's table to grow", session.timeout)
         session.send_fragment(node, fid, layout.slots[fid], layout.fragments[fid])
         sent += 1
@@ -157,10 +157,6 @@ def _send_round(session: Session, node: MaterialNode, layout: Layout) -> int:
         session.send_fragment(node, fid, None)
         sent += 1
     return sent
-
-
-def _top(node: MaterialNode) -> int:
-    return max(node.slots) if node.slots else 0
 
 
 def _settle(session: Session, work: list, limit: float) -> None:
