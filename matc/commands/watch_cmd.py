@@ -21,9 +21,8 @@ POLL = 0.02        # s between looks at the file (and turns of the session)
                                             "send matc's back at once (default: keep theirs and warn).")
 @click.option("-v", "--verbose", is_flag=True, help="Print what each save sent: commands, and how long until "
                                                     "the server's echo agreed.")
-@click.option("--once", is_flag=True, hidden=True, help="Stop after the first push (tests).")
 @color_option
-def command(file, server, timeout, node_name, force, verbose, once, color):
+def command(file, server, timeout, node_name, force, verbose, color):
     """Push the materials of FILE to the Verse server, then watch FILE: on
     each save recompile and send only what changed (an unchanged fragment
     keeps its id, a changed one is one m_fragment_create on its id, removed
@@ -43,7 +42,7 @@ def command(file, server, timeout, node_name, force, verbose, once, color):
     if node_name is not None and len(program.materials) != 1:
         raise click.UsageError(f"--node names one node, but {file} has {len(program.materials)} materials")
     with signals_raise():
-        _Watcher(file, server, timeout, node_name, force, verbose, color).run(program, once)
+        _Watcher(file, server, timeout, node_name, force, verbose, color).run(program)
 
 
 class _Watcher:
@@ -57,13 +56,11 @@ class _Watcher:
     def say(self, text: str) -> None:
         click.echo(f"matc watch: {text}", err=True)
 
-    def run(self, program, once: bool) -> None:
+    def run(self, program) -> None:
         self._adopt(program)
         stamp = _stamp(self.file)
         try:
             self._connect()
-            if once:
-                return
             while True:
                 self._turn()
                 now_stamp = _stamp(self.file)
@@ -107,6 +104,9 @@ class _Watcher:
             self._foreign()
         except VerseError as e:
             self._reconnect(e)
+        if self.session.diagnostics:            # what the server sent that could not be read, as it comes
+            show(self.session.diagnostics, self.color)
+            self.session.diagnostics.clear()
 
     def _reconnect(self, why) -> None:
         from matc.verse.transport import VerseError
