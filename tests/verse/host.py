@@ -10,7 +10,8 @@ Implemented, as the reference server does it:
   reference server does) and the XOR stream after it;
 * packet ids (from 2, 0 skipped), an ACK for every datagram, a NAK for each
   id skipped, datagrams below the expected id dropped (no reorder buffer),
-  ACK/NAK anywhere in a datagram; re-send of NAKed commands under a new id;
+  ACK/NAK anywhere in a datagram; re-send of NAKed commands under a new id
+  (a NAK of its own goes again if the datagram carrying it is lost);
   a newer command to the same address (command byte and ids) replaces an
   unsent older one and cancels its re-send; a 100,000-byte unacked window;
 * the ordered commands of one session: parsed in datagram order, an
@@ -22,12 +23,17 @@ Implemented, as the reference server does it:
   then its name, then every later change from any client);
 * ``m_fragment_create``/``m_fragment_destroy`` with the reference's slot
   rule: fragments live in an array grown 32 slots at a time; an id more than
-  32 past it, or 65535, lands in the first free slot; fields are re-packed by
+  32 past it, or 65535, lands in the first free slot (``stats["renumbered"]``);
+  an id exactly 32 past it, where the reference server writes past its array
+  and crashes, is counted (``stats["reference_overflow"]``) and, with
+  ``reference_crash=True``, silences the host as the crash does; fields are re-packed by
   the sender's rules when relayed (15-character strings, ramps cut at a
   non-increasing position, 0-point ramps not sent);
 * ``connect_terminate`` (the avatar goes, its nodes stay with owner "none");
-  a 30 s silence ends a session; each connected client gets an avatar
-  object node, as on the reference server.
+  a 30 s silence ends a session; after ``keepalive`` (3 s) without sending,
+  the last datagram goes again unchanged (so an idle client still hears the
+  host); a new contact from a connected address counts only after 4 s of
+  silence; each connected client gets an avatar object node.
 
 Where the reference would hang a test, this host is kinder, and says so:
 ACK-less datagrams are re-sent after ``resend_after`` seconds (the reference
@@ -67,8 +73,16 @@ MAX_NAKS = 256
 @dataclass
 class Fragment:
     type: int
-    fields: Optional[dict]          # None for raw bytes injected by a hostile test
     body: Optional[bytes]           # the field bytes relayed to subscribers; None: not sent (0-point ramp)
+    fields: Optional[dict] = None   # decoded (None: decode body when asked)
+    raw: bool = False               # injected by a hostile test: body is anything at all
+
+    def decoded(self):
+        if self.raw:
+            return self.body
+        if self.fields is None:
+            self.fields = codec.fields_of(self.type, self.body)
+        return dict(self.fields)
 
 
 @dataclass
@@ -103,6 +117,7 @@ class Session:
     last_datagram: bytes = b""
     last_sent: float = 0.0
     seq: int = 0
+    rto: float = 0.0                # current re-send timeout: doubles on each timeout, back to resend_after on an ACK
     index_mask: int = 0             # node types whose node_creates this session gets
 
 
@@ -113,7 +128,8 @@ class VerseHost:
 
     def __init__(self, port: int = 0, *, accounts: Optional[dict] = None, mode: Optional[str] = None,
                  resend_after: float = 0.25, ack_delay: float = 1.0, session_timeout: float = 30.0,
-                 recontact_after: float = 4.0, refuse_in_clear: bool = False, key_seed=None):
+                 recontact_after: float = 4.0, keepalive: float = 3.0, refuse_in_clear: bool = False,
+                 reference_crash: bool = False, key_seed=None):
         self.port = port
         self.accounts = accounts
         self.mode = mode
@@ -121,6 +137,8 @@ class VerseHost:
         self.ack_delay = ack_delay
         self.session_timeout = session_timeout
         self.recontact_after = recontact_after
+        self.keepalive = keepalive
+        self.reference_crash = reference_crash
         self.refuse_in_clear = refuse_in_clear
         self.key = _host_key(key_seed)
         self._lock = threading.RLock()
@@ -220,8 +238,7 @@ class VerseHost:
             out = {}
             for n in sorted(self._nodes.values(), key=lambda n: n.id):
                 if n.type == codec.MATERIAL:
-                    out[n.name] = {i: (f.type, dict(f.fields) if f.fields is not None else f.body)
-                                   for i, f in enumerate(n.frags) if f is not None}
+                    out[n.name] = {i: (f.type, f.decoded()) for i, f in enumerate(n.frags) if f is not None}
             return out
 
     def node_id(self, name: str) -> Optional[int]:
@@ -258,7 +275,9 @@ class VerseHost:
         """Another client's m_fragment_create; the id the fragment got."""
         with self._lock:
             self._other()
-            fid = self._fragment_create(self._node(node).id, frag_id, ftype, dict(fields))
+            fields = dict(fields)
+            fid = self._fragment_create(self._node(node).id, frag_id, ftype, codec.write_fragment(ftype, fields),
+                                        fields)
             self._flush_all()
             return fid
 
@@ -266,7 +285,7 @@ class VerseHost:
         """Another client changes some fields of an existing fragment."""
         with self._lock:
             f = self._node(node).frags[frag_id]
-            return self.edit(node, frag_id, f.type, {**f.fields, **changes})
+            return self.edit(node, frag_id, f.type, {**f.decoded(), **changes})
 
     def destroy(self, node, frag_id: int) -> None:
         with self._lock:
@@ -280,7 +299,7 @@ class VerseHost:
             n = self._node(node)
             while frag_id >= len(n.frags):
                 n.frags.extend([None] * 32)
-            n.frags[frag_id] = Fragment(ftype, None, bytes(body))
+            n.frags[frag_id] = Fragment(ftype, bytes(body), raw=True)
             for addr in list(n.subscribers):
                 self._queue(self._sessions.get(addr), codec.fragment_command(n.id, frag_id, ftype, body))
             self._flush_all()
@@ -298,6 +317,13 @@ class VerseHost:
         with self._lock:
             for addr in list(self._sessions):
                 self._sendto(data, addr)
+
+    def _crash(self) -> None:
+        """What the reference server does at a write one past its fragment array: it dies
+        (here: forgets every session and answers nothing more until restarted)."""
+        self.events.append(("crashed",))
+        self.mode = "silent"
+        self._sessions.clear()
 
     def _other(self) -> int:
         if self._other_avatar is None or self._other_avatar not in self._nodes:
@@ -351,25 +377,35 @@ class VerseHost:
             if s.stage == "contacted":
                 t = min(t, s.stage_sent + self.resend_after - now)
             for sent, _, _ in s.unacked.values():
-                t = min(t, sent + self.resend_after - now)
+                t = min(t, sent + (s.rto or self.resend_after) - now)
             if s.acks:
                 t = min(t, s.acks_since + self.ack_delay - now)
+            if s.stage == "connected" and s.last_datagram:
+                t = min(t, s.last_sent + self.keepalive - now)
         return max(t, 0.001)
 
     def _tick(self, now: float) -> None:
         for addr, s in list(self._sessions.items()):
-            if now - s.heard > (self.session_timeout if s.stage == "connected" else self.recontact_after * 8):
+            if now - s.heard > self.session_timeout:
                 self._end_session(s, "connection timed out")
                 continue
             if s.stage == "contacted" and now - s.stage_sent >= self.resend_after:
                 self._send_contact_reply(s, now)
             if s.stage != "connected":
                 continue
-            for pid, (sent, cmds, _) in list(s.unacked.items()):
-                if now - sent >= self.resend_after:
-                    self.stats["resent_after_timeout"] += 1
-                    self._requeue(s, pid)
+            rto = s.rto or self.resend_after
+            late = [pid for pid, (sent, _, _) in s.unacked.items() if now - sent >= rto]
+            for pid in late:
+                self.stats["resent_after_timeout"] += 1
+                self._requeue(s, pid, naks_too=False)
+            if late:
+                s.rto = min(rto * 2, 2.0)           # a peer that does not answer is not flooded
             self._flush(s, now)
+            if s.last_datagram and now - s.last_sent >= self.keepalive:
+                # idle: the last datagram again, unchanged (the peer drops it, but has heard from us)
+                self.stats["keepalives"] += 1
+                self._sendto(s.last_datagram, s.addr)
+                s.last_sent = now
 
     def _sendto(self, data: bytes, addr) -> None:
         try:
@@ -398,9 +434,11 @@ class VerseHost:
                 s.heard = now
                 self._on_login(s, data[6:70], now)
                 return
-            if now - s.heard <= self.recontact_after:
+            if s.stage != "connected" and now - s.heard <= self.recontact_after:
                 s.heard = now                           # a repeat of an earlier stage: keeps the session alive
                 return
+            if s.stage == "connected" and now - s.heard <= self.recontact_after:
+                return                                  # a new contact counts only after 4 s of silence
         if pid == 0 and cmd == codec.PING:
             self.received["ping"] += 1
             return
@@ -549,7 +587,7 @@ class VerseHost:
                 name = "m_fragment_destroy"
                 self._fragment_destroy(node_id, frag_id)
             else:
-                self._fragment_create(node_id, frag_id, ftype, codec.read_fragment(r, ftype))
+                self._fragment_create(node_id, frag_id, ftype, *codec.read_fragment_body(r, ftype))
         else:
             self.stats["unknown_commands"] += 1
             self.events.append(("unknown command", s.name, cmd))
@@ -608,19 +646,29 @@ class VerseHost:
         for addr in list(node.subscribers):
             self._queue(self._sessions.get(addr), codec.node_name_command(nid, name))
 
-    def _fragment_create(self, nid: int, frag_id: int, ftype: int, fields: dict) -> Optional[int]:
+    def _fragment_create(self, nid: int, frag_id: int, ftype: int, body: Optional[bytes],
+                         fields: Optional[dict]) -> Optional[int]:
         node = self._nodes.get(nid)
         if node is None or node.type != codec.MATERIAL:
             return None
         size = len(node.frags)
+        if frag_id == size + 32 and frag_id != 0xFFFF:
+            # The reference grows its array by 32 once and writes one slot past it: heap
+            # corruption, then a crash (observed: SIGSEGV in vs_node_material.c:109 under loss).
+            self.stats["reference_overflow"] += 1
+            self.events.append(("reference overflow", nid, frag_id))
+            if self.reference_crash:
+                self._crash()
+                return None
         if frag_id > size + 32:
-            frag_id = 0xFFFF                        # too far past the array: renumbered
+            if frag_id != 0xFFFF:
+                self.stats["renumbered"] += 1       # an explicit id, moved
+            frag_id = 0xFFFF                        # too far past the array: the first free slot
         if frag_id == 0xFFFF:
             frag_id = next((i for i, f in enumerate(node.frags) if f is None), size)
         while frag_id >= len(node.frags):
             node.frags.extend([None] * 32)
-        body = codec.write_fragment(ftype, fields)
-        node.frags[frag_id] = Fragment(ftype, fields, body)
+        node.frags[frag_id] = Fragment(ftype, body, fields)
         if body is not None:
             for addr in list(node.subscribers):
                 self._queue(self._sessions.get(addr), codec.fragment_command(nid, frag_id, ftype, body))
@@ -651,17 +699,20 @@ class VerseHost:
     def _acked(self, s: Session, pid: int) -> None:
         entry = s.unacked.pop(pid, None)
         if entry is not None:
+            s.rto = self.resend_after
             s.unacked_bytes -= entry[2]
             for item in entry[1]:
                 if not self._stale(s, item):
                     s.latest.pop(codec.address_of(item[1]) if not item[2] else ("alone", item[0]), None)
 
-    def _requeue(self, s: Session, pid: int) -> None:
+    def _requeue(self, s: Session, pid: int, naks_too: bool = True) -> None:
+        """Queue a datagram's commands again (NAKed, or not acknowledged in time); its own
+        NAKs go again only when the peer NAKs it (a peer may not ACK a datagram of NAKs)."""
         entry = s.unacked.pop(pid, None)
         if entry is None:
             return
         s.unacked_bytes -= entry[2]
-        items = [item for item in entry[1] if not self._stale(s, item)]
+        items = [item for item in entry[1] if not self._stale(s, item) and (naks_too or item[1][0] != codec.NAK)]
         self.stats["commands_resent"] += len(items)
         s.queue.extendleft(reversed(items))
 
@@ -696,12 +747,19 @@ class VerseHost:
             take = 0 if items and items[-1][2] else len(s.acks)
             while take and len(body) + 5 * take > limit:
                 take -= 1
-            due = acks_now or (s.acks and now - s.acks_since >= self.ack_delay)
+            # two or more waiting go at once, as in the reference; a lone one waits ack_delay
+            due = acks_now or len(s.acks) >= 2 or (s.acks and now - s.acks_since >= self.ack_delay)
             if not items and not (take and due):
                 return
-            acks = b"".join(s.acks[:take])
+            acks = s.acks[:take]
             del s.acks[:take]
-            self._send_datagram(s, acks + bytes(body), items, now)
+            # A NAK goes again if its datagram is lost, as the reference's do: the reference
+            # client re-sends only what is NAKed.  An ACK does not.
+            for nak in (a for a in acks if a[0] == codec.NAK):
+                s.seq += 1
+                s.latest[nak] = s.seq
+                items.append((s.seq, nak, False))
+            self._send_datagram(s, b"".join(acks) + bytes(body), items, now)
 
     def _send_datagram(self, s: Session, body: bytes, items: list, now: float, encrypt: bool = True) -> None:
         pid = s.out_next
@@ -773,3 +831,33 @@ def _unrepresentable(node: Node) -> list[bytes]:
 
 
 HOSTILE = {"malformed": _malformed, "huge_ids": _huge_ids, "unrepresentable": _unrepresentable}
+
+
+def main(argv=None) -> int:
+    """``cd tests && python -m verse.host --port 4960``: a host to try clients against by hand."""
+    import argparse
+    ap = argparse.ArgumentParser(prog="python -m verse.host", description=main.__doc__)
+    ap.add_argument("--port", type=int, default=codec.DEFAULT_PORT)
+    ap.add_argument("--account", action="append", default=[], metavar="NAME:PASSWORD",
+                    help="accept only these logins (default: any)")
+    ap.add_argument("--mode", choices=["silent", "refuse", "version", *HOSTILE])
+    ap.add_argument("--seconds", type=float, default=None, help="stop after this long (default: at Ctrl-C)")
+    args = ap.parse_args(argv)
+    accounts = dict(a.split(":", 1) for a in args.account) or None
+    host = VerseHost(args.port, accounts=accounts, mode=args.mode).start()
+    print(f"verse test host on {host.server}", flush=True)
+    try:
+        host.wait_until(lambda h: False, args.seconds if args.seconds is not None else 1e9)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        host.stop()
+        print("received:", dict(host.received), flush=True)
+        print("stats:", dict(host.stats), flush=True)
+        for name, frags in host.material_nodes().items():
+            print(f"material {name!r}: {len(frags)} fragments, ids {sorted(frags)[:5]}...{sorted(frags)[-3:]}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

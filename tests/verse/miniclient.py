@@ -16,6 +16,8 @@ from typing import Callable, Optional
 from . import codec
 from .codec import U16, U32, Malformed, Reader
 
+WINDOW_BYTES = 100_000          # unacknowledged command bytes in flight, as the reference library keeps
+
 
 class Refused(ConnectionError):
     """The server answered the login with connect_terminate, or never accepted it."""
@@ -36,6 +38,7 @@ class MiniClient:
         self.in_expected = 2
         self.queue: collections.deque = collections.deque()
         self.unacked: dict = {}
+        self._unacked_bytes = 0
         self.acks: list = []
         self.nodes: dict = {}            # id -> [type, owner, name]
         self.frags: dict = collections.defaultdict(dict)   # node id -> {frag id: (type, fields)}
@@ -85,7 +88,9 @@ class MiniClient:
                                  self.server)
                 return time.monotonic() - t0
             elif stage == "login" and pid not in (0, 1):
-                raise Refused(f"the server refused the login of {name!r}")
+                # connect_terminate under a key we do not have; against the reference server a
+                # lost accept looks the same (it sends the accept once, then data we cannot read)
+                raise Refused(f"the server refused the login of {name!r} (or its accept was lost)")
         raise TimeoutError(f"no accept from {self.server} within {timeout} s")
 
     def _recv(self) -> Optional[bytes]:
@@ -107,10 +112,14 @@ class MiniClient:
         self.sock.sendto(codec.xor_stream(datagram, self.data_key), self.server)
 
     def _flush(self) -> None:
-        while self.queue or self.acks:
-            body, cmds = b"".join(self.acks), []
+        while self.acks or (self.queue and self._in_flight() < WINDOW_BYTES):
+            body = b"".join(self.acks)
+            # a NAK is kept with the datagram's commands and goes again if that datagram is lost
+            # (the reference server re-sends only what is NAKed); ACKs are not
+            cmds = [a for a in self.acks if a[0] == codec.NAK]
             self.acks = []
-            while self.queue and len(body) + len(self.queue[0]) <= codec.MAX_DATAGRAM - 4:
+            while self.queue and len(body) + len(self.queue[0]) <= codec.MAX_DATAGRAM - 4 \
+                    and self._in_flight() < WINDOW_BYTES:
                 c = self.queue.popleft()
                 body += c
                 cmds.append(c)
@@ -120,6 +129,10 @@ class MiniClient:
             self.stats["datagrams_out"] += 1
             if cmds:
                 self.unacked[pid] = (time.monotonic(), cmds)
+                self._unacked_bytes += sum(map(len, cmds))
+
+    def _in_flight(self) -> int:
+        return self._unacked_bytes
 
     def pump(self, seconds: float = 0.05) -> None:
         """Receive and answer for about ``seconds``."""
@@ -131,7 +144,7 @@ class MiniClient:
             now = time.monotonic()
             for pid, (sent, cmds) in list(self.unacked.items()):
                 if now - sent >= self.resend_after:
-                    del self.unacked[pid]
+                    self._forget(pid)
                     self.queue.extendleft(reversed(cmds))
                     self.stats["resent"] += len(cmds)
             self._flush()
@@ -146,8 +159,17 @@ class MiniClient:
             self.pump(0.02)
         return True
 
+    def _forget(self, pid: int):
+        entry = self.unacked.pop(pid, None)
+        if entry is not None:
+            self._unacked_bytes -= sum(map(len, entry[1]))
+        return entry
+
     def settled(self) -> bool:
-        return not self.queue and not self.unacked
+        """Every command sent and acknowledged (NAKs aside)."""
+        def only_naks(cmds):
+            return all(c[0] == codec.NAK for c in cmds)
+        return only_naks(self.queue) and all(only_naks(cmds) for _, cmds in self.unacked.values())
 
     def _on_datagram(self, data: bytes) -> None:
         if len(data) < 5:
@@ -167,9 +189,10 @@ class MiniClient:
             while r.left():
                 cmd = r.u8()
                 if cmd == codec.ACK:
-                    self.unacked.pop(r.u32(), None)
+                    self._forget(r.u32())
                 elif cmd == codec.NAK:
-                    entry = self.unacked.pop(r.u32(), None)
+                    only_acks = False           # a NAK is acknowledged: it is re-sent when lost
+                    entry = self._forget(r.u32())
                     if entry:
                         self.queue.extendleft(reversed(entry[1]))
                 else:
@@ -209,7 +232,7 @@ class MiniClient:
 
     # ------------------------------------------------------------------ conveniences
     def create_material(self, name: str, timeout: float = 5.0) -> int:
-        """node_index_subscribe(material), node_create, wait for the echo, name it; the node id."""
+        """node_index_subscribe(material), node_create, wait for the echo, name it (acknowledged); the node id."""
         before = {i for i, v in self.nodes.items() if v[0] == codec.MATERIAL and v[1] == codec.OWNER_MINE}
         self.send(bytes((codec.NODE_INDEX_SUBSCRIBE,)) + U32.pack(1 << codec.MATERIAL),
                   codec.node_create_command(0xFFFFFFFF, codec.MATERIAL, codec.OWNER_MINE))
@@ -217,6 +240,8 @@ class MiniClient:
             raise TimeoutError("no node_create echo")
         nid = min(self._mine(before))
         self.send(codec.node_name_command(nid, name))
+        if not self.wait(MiniClient.settled, timeout):
+            raise TimeoutError("node_name_set not acknowledged")
         return nid
 
     def _mine(self, before: set) -> set:
