@@ -155,6 +155,22 @@ def test_push_of_the_stdlib_through_a_lossy_proxy_converges(verse_host, lossy_pr
     for m, got in zip(program.materials, rep["materials"]):
         assert verse_host.fragment_commands(m.name) == [c.data for c in material_commands(m, got["node_id"])]
     assert sum(lossy_proxy.stats[k] for k in ("up_dropped", "down_dropped")) > 0
+    # ids stay within the server's table even out of order: none moved, none where the reference crashes
+    assert verse_host.stats["renumbered"] == 0 and verse_host.stats["reference_overflow"] == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [4, 5])
+def test_a_node_create_sent_twice_leaves_no_surplus_node(verse_host, seed):
+    """A lost ACK makes the datagram with the node_creates go again; the nodes
+    its first copy made are destroyed again, not left on the server."""
+    from verse.proxy import LossyProxy
+    with LossyProxy(verse_host.address, seed=seed) as proxy:
+        r = matc("push", *STDLIB, "--server", proxy.server, "-f", "json", "--timeout", "10", env=CREDS, text=True)
+    assert r.returncode == 0, r.stderr
+    assert verse_host.wait_until(
+        lambda h: sorted(n[2] for n in h.nodes() if n[1] == "material") == sorted(p.stem for p in STDLIB if p.stem != "common"),
+        timeout=5), verse_host.nodes()
 
 
 def test_no_server_is_e940_within_the_timeout(tmp_path):

@@ -52,6 +52,8 @@ class Session:
         self.timeout = timeout
         self.nodes: dict[int, MaterialNode] = {}
         self.indexed = False
+        self.creating = 0                  # node_creates sent whose nodes are still to come
+        self.surplus_destroyed = 0         # nodes a re-sent node_create made twice, destroyed again
         self.terminated: Optional[str] = None
         self.on_fragment: Optional[Callable] = None
         transport.known = self._known
@@ -91,8 +93,17 @@ class Session:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def close(self, bye: str = "matc: done") -> None:
-        self.transport.terminate(bye)
+    def close(self, bye: str = "matc: done", drain: float = 0.5) -> None:
+        """connect_terminate, after up to ``drain`` s for what is still queued
+        or unacknowledged (a surplus node's destroy, say) to be delivered."""
+        t = self.transport
+        deadline = time.monotonic() + drain
+        try:
+            while not t.closed and t.key and not t.idle and time.monotonic() < deadline:
+                t.pump(0.01)
+        except (VerseError, OSError):
+            pass
+        t.terminate(bye)
 
     def pump(self, wait: float = 0.0) -> int:
         """Send and receive for up to ``wait`` s; the number of commands that arrived."""
@@ -110,7 +121,14 @@ class Session:
 
     def _apply(self, ev) -> None:
         if isinstance(ev, codec.NodeCreated):
-            if ev.node_type == NODE_TYPE_MATERIAL and ev.node_id not in self.nodes and len(self.nodes) < MAX_NODES:
+            if ev.node_type != NODE_TYPE_MATERIAL or ev.node_id in self.nodes:
+                return
+            if ev.owner == codec.OWNER_MINE and not self.creating and self.indexed:
+                # A re-sent node_create whose first copy had arrived (its ACK was
+                # lost): a node nobody asked for, destroyed again.
+                self.transport.send(codec.node_destroy(ev.node_id))
+                self.surplus_destroyed += 1
+            elif len(self.nodes) < MAX_NODES:
                 self.nodes[ev.node_id] = MaterialNode(ev.node_id, ev.owner)
         elif isinstance(ev, codec.NodeDestroyed):
             self.nodes.pop(ev.node_id, None)
@@ -221,11 +239,17 @@ class Session:
 
         def new_mine():
             return sorted(i for i, n in self.nodes.items() if i not in known and n.owner == codec.OWNER_MINE)
-        self.wait(lambda: len(new_mine()) >= len(names), "creating material nodes")
+        self.creating += len(names)
+        try:
+            self.wait(lambda: len(new_mine()) >= len(names), "creating material nodes")
+        finally:
+            self.creating -= len(names)
         got = new_mine()
         made = [self.nodes[i] for i in got[:len(names)]]
         for extra in got[len(names):]:
             self.transport.send(codec.node_destroy(extra))
+            del self.nodes[extra]
+            self.surplus_destroyed += 1
         for node, name in zip(made, names):
             self.rename(node, name)
             self.subscribe(node)
