@@ -173,6 +173,51 @@ def test_a_node_create_sent_twice_leaves_no_surplus_node(verse_host, seed):
         timeout=5), verse_host.nodes()
 
 
+class _DropFirstAccept:
+    """A relay that loses the server's first connect_accept (id 1, cmd 1): the
+    reference server sends it once, so the session it made must be given up."""
+
+    def __init__(self, upstream):
+        import threading
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.05)
+        self.upstream, self.ups, self.dropped, self.stop = upstream, {}, 0, False
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self):
+        import select as sel
+        while not self.stop:
+            socks = [self.sock, *self.ups.values()]
+            for r in sel.select(socks, [], [], 0.05)[0]:
+                data, addr = r.recvfrom(2048)
+                if r is self.sock:
+                    if addr not in self.ups:
+                        self.ups[addr] = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                    self.ups[addr].sendto(data, self.upstream)
+                else:
+                    client = next(a for a, u in self.ups.items() if u is r)
+                    if data[:5] == b"\0\0\0\x01\x01" and not self.dropped:
+                        self.dropped += 1
+                        continue
+                    self.sock.sendto(data, client)
+
+
+def test_a_lost_accept_is_survived_by_contacting_again_from_a_new_port(verse_host, tmp_path):
+    relay = _DropFirstAccept(verse_host.address)
+    try:
+        f = tmp_path / "m.mat"
+        f.write_text(ONE % "0.1")
+        port = relay.sock.getsockname()[1]
+        r = matc("push", f, "--server", f"127.0.0.1:{port}", "--timeout", "8", env=CREDS, text=True)
+    finally:
+        relay.stop = True
+        relay.thread.join()
+    assert relay.dropped == 1
+    assert r.returncode == 0, r.stderr
+
+
 def test_no_server_is_e940_within_the_timeout(tmp_path):
     f = tmp_path / "m.mat"
     f.write_text(ONE % "0.1")

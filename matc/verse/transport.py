@@ -31,6 +31,7 @@ RESEND_AFTER = 0.6          # s without an ACK (at least; 6 round trips) before 
 ACK_REPEATS = 3
 KEEPALIVE = 1.0             # s of silence before an empty datagram goes out
 HANDSHAKE_RESEND = 0.25     # s between re-sends of a handshake stage
+LOGIN_WAIT = 2.5            # s for the accept after the login (the reference server takes up to 1 s)
 _U32 = struct.Struct(">I")
 # ICMP "port unreachable" on a connected UDP socket: refused on POSIX, reset on Windows
 _UNREACHABLE = (ConnectionRefusedError, ConnectionResetError)
@@ -69,6 +70,7 @@ class _Handshake:
     accept: Optional[bytes] = None
     refused: bool = False
     version: Optional[int] = None
+    login_at: float = 0.0
 
 
 class Transport:
@@ -84,19 +86,8 @@ class Transport:
             infos = socket.getaddrinfo(host, port, socket.AF_UNSPEC, socket.SOCK_DGRAM)
         except (socket.gaierror, UnicodeError) as e:
             raise fail("E940", f"cannot resolve Verse server {host!r}: {getattr(e, 'strerror', None) or e}")
-        family, _, _, _, self.peer = infos[0]
-        self.sock = socket.socket(family, socket.SOCK_DGRAM)
-        for opt in (socket.SO_SNDBUF, socket.SO_RCVBUF):
-            try:
-                self.sock.setsockopt(socket.SOL_SOCKET, opt, 1 << 20)
-            except OSError:
-                pass
-        self.sock.setblocking(False)
-        try:
-            self.sock.connect(self.peer)     # ICMP "port unreachable" then shows as an error
-        except OSError as e:
-            self.sock.close()
-            raise fail("E940", f"cannot reach Verse server {self.peer_text}: {e.strerror or e}")
+        self.family, _, _, _, self.peer = infos[0]
+        self.sock = self._open_socket()
         self.key = b""
         self.avatar = 0
         self.out_id = 2
@@ -115,6 +106,23 @@ class Transport:
         self.known = None                   # set by the session: what it sent, to recognise echoes
         self.skip = None                    # set by the session: nodes whose fragments it does not keep
 
+    def _open_socket(self) -> socket.socket:
+        """A UDP socket on a fresh ephemeral port, connected to the server (so
+        that ICMP "port unreachable" shows as an error)."""
+        sock = socket.socket(self.family, socket.SOCK_DGRAM)
+        for opt in (socket.SO_SNDBUF, socket.SO_RCVBUF):
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, opt, 1 << 20)
+            except OSError:
+                pass
+        sock.setblocking(False)
+        try:
+            sock.connect(self.peer)
+        except OSError as e:
+            sock.close()
+            raise fail("E940", f"cannot reach Verse server {self.peer_text}: {e.strerror or e}")
+        return sock
+
     # ------------------------------------------------------------------ handshake
 
     def handshake(self, user: str, password: str) -> None:
@@ -127,13 +135,26 @@ class Transport:
         hs = _Handshake()
         contact = _U32.pack(0) + bytes([codec.CMD_CONNECT, 0]) + crypto.to_bytes(mine.e) + crypto.to_bytes(mine.n)
         login = None
+        attempts = 1
         deadline = time.monotonic() + self.timeout
         while True:
             now = time.monotonic()
             if hs.accept is not None:
                 break
-            if now >= deadline:
+            if now >= deadline or (hs.refused and attempts > 1):
                 raise self._handshake_failure(hs, user)
+            wait = 0.5 if hs.refused else LOGIN_WAIT
+            if hs.stage == 2 and now - hs.login_at > wait and deadline - now > 1.0:
+                # The reference server sends its accept once: if it was lost, the
+                # session it keeps for this address drops every later login (and
+                # what it sends then looks like a refusal, which cannot be read
+                # without the key).  A new port is a new address, so a new
+                # session: start again; a second refusal is one.
+                self.sock.close()
+                self.sock = self._open_socket()
+                hs = _Handshake(heard=True)
+                attempts += 1
+                continue
             if now - hs.last_send >= HANDSHAKE_RESEND:
                 self._raw_send(contact if hs.stage == 0 else login)
                 hs.last_send = now
@@ -162,7 +183,7 @@ class Transport:
                     login = _U32.pack(1) + bytes([codec.CMD_CONNECT, 2]) + sealed
                     hs.stage = 2
                     self._raw_send(login)
-                    hs.last_send = time.monotonic()
+                    hs.last_send = hs.login_at = time.monotonic()
                 elif pid == 1 and cmd == codec.CMD_ACCEPT and hs.stage == 2:
                     if len(dgram) < 73:
                         continue
@@ -190,7 +211,8 @@ class Transport:
             return fail("E941", f"Verse server {self.peer_text} refused the login of {user!r}")
         if hs.stage == 2:
             return fail("E941", f"Verse server {self.peer_text} did not accept the login of {user!r} "
-                                f"within {t} (wrong name or password?)")
+                                f"within {t} (wrong name or password, or its one accept was lost: "
+                                "try again)")
         if hs.heard:
             return fail("E940", f"{self.peer_text} answered, but not as a Verse server, within {t}")
         return fail("E940", f"no Verse server answered at {self.peer_text} within {t} (see --timeout)")
