@@ -488,15 +488,13 @@ def _with_set_maps(t: Target, material, maps_of) -> Target:
     return dataclasses.replace(t, out=out, map=",".join(maps), set_maps=set_maps)
 
 
-def resolve_materials(manifest: Manifest, materials=source_materials, allow: tuple = (),
-                      maps_of=None) -> tuple[list[Target], list]:
+def resolve_materials(manifest: Manifest, maps_of, materials=source_materials,
+                      allow: tuple = ()) -> tuple[list[Target], list]:
     """Targets with "*" turned into one target per material of the source (a
     file of functions only has none); a source that cannot be read or has
     errors stays one target, which fails with its diagnostics.  A set's
     targets get their map files (``maps_of``: matc.build.run.set_maps).  The
     problems: outputs outside the project or that clash (check_outputs)."""
-    if maps_of is None:
-        from matc.build.run import set_maps as maps_of
     out, problems = [], []
     cache: dict[str, Optional[list]] = {}
     for t in manifest.targets:

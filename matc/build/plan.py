@@ -9,6 +9,7 @@ from typing import Callable, Optional
 
 from matc.build.local import Made, run_local
 from matc.build.manifest import Target, in_root, read_manifest, resolve_materials
+from matc.build.run import set_maps
 from matc.build.record import Record
 from matc.diagnostics import MatcError, Outcome
 
@@ -55,7 +56,7 @@ def build(manifest_path: str, *, force: bool = False, dry_run: bool = False, job
             from matc.build.distributed import check_address
             check_address(scheduler)
         manifest = read_manifest(manifest_path)
-        targets, problems = resolve_materials(manifest, allow=tuple(allow_output_dirs))
+        targets, problems = resolve_materials(manifest, set_maps, allow=tuple(allow_output_dirs))
         if problems:
             raise MatcError(problems)
         guard_run(targets, manifest.root)
