@@ -29,7 +29,7 @@ def main() -> None:
     from matc.run import sampling
     from matc.engines.bands import BakeSettings
     from matc.ir.context import BakeContext
-    from matc.run.runs import source_bitmaps
+    from matc.run.inputs import source_bitmaps
     kind, bits = ("png", 16) if args.format == "png16" else (args.format, None)
     print(f"--samples auto at {args.size}x{args.size}, {args.format}")
     print(f"{'material':16} {'samples':>7} {'error (steps)':>13} {'met':>4} {'seconds':>8}  tried")

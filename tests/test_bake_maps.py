@@ -183,7 +183,7 @@ def read(path):
 def test_height_is_normalised_with_its_range_recorded(tmp_path, ext):
     text = ramp_material('geometry("map_u", "map_u", "map_u")', 0.2)
     res = matc.bake_set(matc.Source(text, "m.mat"), str(tmp_path / f"{{map}}.{ext}"), maps=["height"],
-                        settings=small(8, format="float" if ext == "exr" else None))
+                        settings=small(8, pixel_type="float" if ext == "exr" else None))
     assert res.ok, res.diagnostics
     px, attrs = read(tmp_path / f"height.{ext}")
     assert px.shape == (8, 8, 1)

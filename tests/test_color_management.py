@@ -197,7 +197,7 @@ def test_data_png_holds_the_linear_values(tmp_path):
     assert np.array_equal(got, np.floor(np.clip(want, 0, 1) * 65535 + 0.5))
 
 
-@pytest.mark.parametrize("name, kw", [("c.exr", {}), ("c.exr", {"format": "float"}), ("m.exr", {"mipmap": True})])
+@pytest.mark.parametrize("name, kw", [("c.exr", {}), ("c.exr", {"pixel_type": "float"}), ("m.exr", {"mipmap": True})])
 def test_colour_exr_is_linear_rec709_with_chromaticities(tmp_path, name, kw):
     spec = spec_of(bake(tmp_path, name, **kw))
     assert resolved(spec.get_string_attribute("oiio:ColorSpace")) == "Linear Rec.709 (sRGB)"
@@ -206,7 +206,7 @@ def test_colour_exr_is_linear_rec709_with_chromaticities(tmp_path, name, kw):
 
 
 def test_colour_exr_holds_linear_values(tmp_path):
-    out = bake(tmp_path, "c.exr", format="float")
+    out = bake(tmp_path, "c.exr", pixel_type="float")
     inp = oiio.ImageInput.open(str(out))
     px = inp.read_image(0, 0, 0, 3, "float")
     inp.close()
@@ -232,7 +232,7 @@ def test_tiff_says_its_colour_space_and_keeps_the_bake_attributes(tmp_path):
     said = json.loads(spec.get_string_attribute("ImageDescription"))
     assert said["oiio:ColorSpace"] == "srgb_rec709_scene" and said["matc:material"] == "marble"
     assert json.loads(said["matc:settings"])["width"] == 16
-    spec = spec_of(bake(tmp_path, "f.tif", format="float"))
+    spec = spec_of(bake(tmp_path, "f.tif", pixel_type="float"))
     said = json.loads(spec.get_string_attribute("ImageDescription"))
     assert resolved(said["oiio:ColorSpace"]) == "Linear Rec.709 (sRGB)" and said["matc:role"] == "color"
 

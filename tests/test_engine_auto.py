@@ -4,6 +4,8 @@ engines installed are listed; the faster numpy Perlin is bit for bit the
 textbook one; a GL context is never used on another thread or after a fork."""
 from __future__ import annotations
 
+import dataclasses
+
 import json
 import os
 import subprocess
@@ -100,7 +102,7 @@ def test_gl_and_numpy_bake_the_same_bits_in_any_bands(samples, output):
     s = BakeSettings(width=53, height=37, samples=samples, label=output)
     want = bake_array(m, s)
     for band_points in (None, 53 * samples * 5, 1):      # the engine's own, 5 rows, 1 row
-        got = bake_array(m, BakeSettings(**{**s.to_json(), "engine": "auto"}), band_points=band_points)
+        got = bake_array(m, dataclasses.replace(s, engine="auto"), band_points=band_points)
         assert np.array_equal(bits(got), bits(want)), (samples, output, band_points)
 
 
@@ -129,7 +131,7 @@ def test_gl_bakes_past_the_texture_size_limit_as_numpy_does():
     for w, h in ((big, 4), (4, big)):
         s = BakeSettings(width=w, height=h)
         want = bake_array(m, s)
-        got = bake_array(m, BakeSettings(**{**s.to_json(), "engine": "gl"}))
+        got = bake_array(m, dataclasses.replace(s, engine="gl"))
         assert np.array_equal(bits(got), bits(want)), (w, h)
 
 
@@ -145,7 +147,7 @@ def test_gl_splits_its_work_to_any_limits(monkeypatch, samples):
     assert gl_engine._points_chunk(3) == 64 and gl_engine._points_chunk(20) == 2048 // 80
     m = material()
     s = BakeSettings(width=53, height=37, samples=samples)
-    got = bake_array(m, BakeSettings(**{**s.to_json(), "engine": "gl"}))
+    got = bake_array(m, dataclasses.replace(s, engine="gl"))
     assert np.array_equal(bits(got), bits(bake_array(m, s)))
 
 
@@ -212,7 +214,7 @@ def test_stdlib_bakes_with_auto_as_with_numpy():
             want = bake_array(m, s)
         except MatcError:
             continue        # reads what the default context lacks (a bitmap)
-        got = bake_array(m, BakeSettings(**{**s.to_json(), "engine": "auto"}))
+        got = bake_array(m, dataclasses.replace(s, engine="auto"))
         assert np.array_equal(bits(got), bits(want)), path.name
 
 

@@ -12,6 +12,7 @@ promise IEEE NaN and infinity arithmetic, and drivers fold x * 0.0 to 0.0
 cases that do carry through on llvmpipe."""
 from __future__ import annotations
 
+import dataclasses
 import functools
 from pathlib import Path
 
@@ -374,7 +375,7 @@ def test_bake_engine_gl_matches_numpy(path):
     for samples in (1, 4):
         s = BakeSettings(width=40, height=30, samples=samples)
         a = bake_array(m, s)
-        b = bake_array(m, s.__class__(**{**s.to_json(), "engine": "gl"}), band_points=40 * 7 * samples)
+        b = bake_array(m, dataclasses.replace(s, engine="gl"), band_points=40 * 7 * samples)
         assert_close(b, a, f"{m.name} samples={samples}")
 
 

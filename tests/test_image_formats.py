@@ -44,9 +44,9 @@ def read(path, subimage=0, miplevel=0):
     ("a.png", {"bits": 16}, "png", "uint16"),
     ("a.tif", {}, "tiff", "uint16"),
     ("a.tiff", {"bits": 8}, "tiff", "uint8"),
-    ("a.tif", {"format": "float"}, "tiff", "float"),
+    ("a.tif", {"pixel_type": "float"}, "tiff", "float"),
     ("a.exr", {}, "openexr", "half"),
-    ("a.exr", {"format": "float"}, "openexr", "float"),
+    ("a.exr", {"pixel_type": "float"}, "openexr", "float"),
 ])
 def test_each_format_writes_its_pixel_type(tmp_path, name, settings, want_format, want_type):
     out = tmp_path / name
@@ -106,9 +106,9 @@ def test_sixteen_bit_values_are_the_rounded_linear_height(tmp_path):
 
 @pytest.mark.parametrize("name, settings, want_format, want_type", [
     ("t.exr", {"mipmap": True}, "openexr", "half"),
-    ("t.exr", {"mipmap": True, "format": "float", "compression": "piz"}, "openexr", "float"),
+    ("t.exr", {"mipmap": True, "pixel_type": "float", "compression": "piz"}, "openexr", "float"),
     ("t.tx", {}, "tiff", "half"),
-    ("t.tx", {"format": "float"}, "tiff", "float"),
+    ("t.tx", {"pixel_type": "float"}, "tiff", "float"),
 ])
 def test_textures_are_tiled_and_mip_mapped(tmp_path, name, settings, want_format, want_type):
     out = tmp_path / name

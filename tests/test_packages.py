@@ -66,7 +66,7 @@ def _set(directory: Path, size=16, name="marble", normal=True, height=True, meta
     maps.append(WrittenMap(name, "albedo", str(albedo), "color", size, size, ("R", "G", "B"), meta))
     if normal or height:
         exr = directory / f"{name}_height.exr"
-        _bake(MARBLE, exr, output="displacement", width=size, height=size, format="float")
+        _bake(MARBLE, exr, label="displacement", width=size, height=size, pixel_type="float")
     if normal:
         png = directory / f"{name}_normal.png"
         _normal_from_height(exr, png)
@@ -174,7 +174,7 @@ def test_a_texel_baked_at_plane_uv_is_the_one_gltf_reads_there(tmp_path):
     src = tmp_path / "uvs.mat"
     src.write_text(UV_MATERIAL)
     albedo = tmp_path / "uvs_albedo.exr"
-    _bake(str(src), albedo, width=width, height=height, format="float")
+    _bake(str(src), albedo, width=width, height=height, pixel_type="float")
     png = tmp_path / "uvs_albedo.png"
     _write_rgb(png, oiio.ImageBuf(str(albedo)).get_pixels(oiio.FLOAT))     # linear: read back as written
     ts = TextureSet("uvs", (WrittenMap("uvs", "albedo", str(png), "color", width, height, ("R", "G", "B")),))

@@ -7,8 +7,7 @@ import sys
 
 import click
 
-from matc import api
-from matc.engines import registry as _engines
+from matc import api, run
 from matc.diagnostics import Severity
 from matc.display import display
 from matc.limits import MAX_SAMPLES
@@ -82,7 +81,7 @@ class _Progress:
 @click.option("--mipmap", is_flag=True,
               help="A tiled, mip-mapped .exr, as engines and renderers stream (.tx always is); written in "
                    "bands like any other file, at any size.")
-@click.option("--engine", default="auto", show_default=True, help=_engines.help_text())
+@click.option("--engine", default="auto", show_default=True, help=run.engine_help())
 @click.option("--scene", type=click.Path(dir_okay=False), help="A scene file (JSON): see matc-bake(1).")
 @click.option("--layer", "layers", multiple=True, metavar="NAME=SOURCE",
               help="A geometry layer of the bake plane: SOURCE is u, v, x, y, z, position, normal, a number, "
@@ -124,12 +123,11 @@ def command(file, out, materials, label, maps, normal_strength, normal_conventio
     Exit status: 0 baked, 1 the material has errors or reads what the context
     lacks, 2 usage or I/O trouble.  No partial file is ever left behind.
     """
-    from matc.engines.bands import BakeSettings
     width, height = size
     label_given = click.get_current_context().get_parameter_source("label") != click.core.ParameterSource.DEFAULT
     packages = {kind: path for kind, path in (("gltf", gltf), ("mtlx", mtlx)) if path is not None}
     _refuse_mixed(maps, packages, label_given, shrink_constant, materials)
-    settings = BakeSettings(label=label, side=side, width=width, height=height, samples=samples,
+    settings = api.BakeSettings(label=label, side=side, width=width, height=height, samples=samples,
                             precision=precision, pixel_type=fmt, bits=int(bits) if bits else None,
                             compression=compression, mipmap=mipmap, engine=engine, shrink_constant=shrink_constant,
                             tileable=tileable)

@@ -8,7 +8,7 @@ import click
 
 from matc import api
 from matc.limits import MAX_PREVIEW_FRAMES, MAX_PREVIEW_SIZE, MAX_SAMPLES, MAX_SHEET_WIDTH
-from matc.imageio.tonemap import DEFAULT_CONFIG, DEFAULT_DISPLAY, DEFAULT_VIEW, DisplayTransform
+from matc.run import DEFAULT_CONFIG, DEFAULT_DISPLAY, DEFAULT_VIEW
 from matc.commands.common import show
 from matc.commands.options import (FINITE, INPUT_KINDS, LABEL_RENAMES, SIZE, RenamedOptions, color_option,
                                    approx_error_option, context_options, input_kind)
@@ -82,13 +82,12 @@ def command(files, out, sheet, columns, material, label, size, samples, precisio
     Exit status: 0 written, 1 the material has errors or reads what the
     context lacks, 2 usage or I/O trouble.  No partial file is left behind.
     """
-    from matc.run.preview import PreviewSettings, TimeRange
     usage = _usage(files, out, sheet, animate, columns)
     if usage:
         raise click.UsageError(usage)
-    settings = PreviewSettings(size=size[0], height=size[1], samples=samples, label=label, precision=precision,
-                               cutaway=cutaway, display=DisplayTransform(ocio_config, display_, view, exposure),
-                               animate=TimeRange(animate[0], animate[1], frames) if animate else None)
+    settings = api.PreviewSettings(size=size[0], height=size[1], samples=samples, label=label, precision=precision,
+                               cutaway=cutaway, display=api.DisplayTransform(ocio_config, display_, view, exposure),
+                               animate=api.TimeRange(animate[0], animate[1], frames) if animate else None)
     options = api.ContextOptions(scene=scene, layers=layers, bitmaps=bitmaps, lights=lights, environment=environment,
                                  time=time_, alternative=alternative, approx_error=approx_error)
     if sheet:

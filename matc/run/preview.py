@@ -651,7 +651,7 @@ def render_gallery(out_dir: str, *, size: int = 384, samples: int = 9,
     ``only``: just the materials of these names.  Returns the files written."""
     from matc.compiler import compile_paths
     from matc.frontend.loader import bundled_stdlib
-    from matc.run.runs import source_bitmaps
+    from matc.run.inputs import source_bitmaps
     if sources is None:
         std = bundled_stdlib()
         sources = sorted(str(p) for p in Path(std).glob("*.mat")) if std else []
