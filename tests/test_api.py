@@ -145,6 +145,14 @@ def test_commands_import_nothing_from_each_other(path):
 
 
 @pytest.mark.parametrize("path", sorted(COMMANDS.glob("*.py")), ids=lambda p: p.stem)
+def test_commands_reach_a_run_through_the_run_layer_only(path):
+    """A command calls matc.api and matc.run, never an engine or an image
+    writer below them (function-local imports included)."""
+    below = [i for i in _imports(path) if i.split(":")[0].startswith(("matc.engines", "matc.imageio"))]
+    assert not below, below
+
+
+@pytest.mark.parametrize("path", sorted(COMMANDS.glob("*.py")), ids=lambda p: p.stem)
 def test_commands_write_no_exit_rule_of_their_own(path):
     """Every exit status comes from matc.diagnostics.exit_status: no literal
     status, and no diagnostic code a command would have to know the class of."""

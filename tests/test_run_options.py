@@ -1,6 +1,6 @@
 """Every option of a run means the same in each command that takes it: ``matc
-bake``, ``bake --map`` (a texture set), ``matc preview`` and ``matc bench``
-(matc.run.inputs resolves the scene, the compile and the context once for all
+bake``, ``bake --map`` (a texture set), ``matc preview``, ``matc bench`` and,
+for the options a manifest takes, ``matc build`` (matc.run.inputs resolves the scene, the compile and the context once for all
 of them).  One table: an option, a material, and what each command must show.
 
 Divergences this table found (each fixed in matc.run.inputs):
@@ -31,6 +31,10 @@ SCENE_B = '{"alternative": "b"}'
 
 COMMANDS = ("bake", "set", "preview", "bench")
 
+# The options a build target takes, as its manifest spells them (matc-build(1)).
+BUILD_KEYS = {"--alternative": "alternative", "--scene": "scene", "--light": "lights", "--environment": "environment",
+              "--time": "time", "--layer": "layers"}
+
 
 def _args(command: str, tmp) -> list:
     if command == "bake":
@@ -41,6 +45,19 @@ def _args(command: str, tmp) -> list:
         return ["preview", "m.mat", "-o", "out.exr", "--size", "16", "--samples", "1"]
     return ["bench", "m.mat", "--sizes", "8", "--samples", "1", "--precision", "float32", "--memory", "off",
             "--target", "8", "-f", "json"]
+
+
+def _build(tmp, options: list):
+    """``matc build`` of one target with ``options`` (command-line pairs) as its manifest keys."""
+    keys = {}
+    for flag, value in zip(options[::2], options[1::2]):
+        key = BUILD_KEYS[flag]
+        value = float(value) if key == "time" else value
+        keys[key] = keys.get(key, []) + [value] if key in ("lights", "layers") else value
+    lines = "".join(f"{k} = {json.dumps(v)}\n" for k, v in keys.items())
+    (tmp / "matc.toml").write_text('[build]\nout = "out.{ext}"\n[[build.target]]\nsources = ["m.mat"]\n'
+                                   'maps = ["color"]\nsizes = ["4"]\nformats = ["exr"]\nsamples = 1\n' + lines)
+    return run_matc("build", cwd=tmp, text=True)
 
 
 def _pixel(command: str, tmp) -> np.ndarray:
@@ -55,6 +72,8 @@ def run(command: str, tmp, material: str, *options: str, files: dict = {}):
     (tmp / "m.mat").write_text(material)
     for name, text in files.items():
         (tmp / name).write_text(text)
+    if command == "build":
+        return _build(tmp, list(options))
     return run_matc(*_args(command, tmp), *options, cwd=tmp, text=True)
 
 
@@ -74,7 +93,7 @@ TABLE = {
 }
 
 
-@pytest.mark.parametrize("command", COMMANDS)
+@pytest.mark.parametrize("command", (*COMMANDS, "build"))
 @pytest.mark.parametrize("option", TABLE)
 def test_an_option_means_the_same_in_every_command(tmp_path, option, command):
     material, options, files, shows, bench_paths = TABLE[option]
@@ -88,7 +107,7 @@ def test_an_option_means_the_same_in_every_command(tmp_path, option, command):
         assert _dominant(_pixel(command, tmp_path)) == shows
 
 
-@pytest.mark.parametrize("command", COMMANDS)
+@pytest.mark.parametrize("command", (*COMMANDS, "build"))
 def test_a_layer_option_gives_every_command_what_it_reads(tmp_path, command):
     lacking = run(command, tmp_path, LAYER)
     assert lacking.returncode == 1 and "[E700]" in lacking.stderr
