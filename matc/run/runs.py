@@ -3,8 +3,9 @@ code path behind ``matc bake``, ``matc preview``, ``matc bench`` and their
 library calls (matc.api).
 
 A run compiles its source, picks one material, builds the bake context that
-the options describe on top of the scene file's, checks that the material
-reads nothing the context lacks, and only then bakes.  Nothing here prints
+the options describe on top of the scene file's (each of those steps is
+matc.run.inputs', shared with ``bake --map``, matc.run.set_run), checks that
+the material reads nothing the context lacks, and only then bakes.  Nothing here prints
 or exits: every problem is a diagnostic in the result (see
 matc.diagnostics.exit_status for what it makes the exit status).
 """
