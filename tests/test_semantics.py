@@ -2,13 +2,17 @@
 that realises it provides what the meanings use."""
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 
 from matc.backends.glsl.record import Recorder
-from matc.ir.fragments import FragmentType
+from matc.ir.fragments import (Alternative, Blender, BlendType, Clamp, Color, FragmentType, Geometry, Material,
+                               Matrix, Noise, Output, Texture)
+from matc.passes.validate import validate
 from matc.runtime.evaluate import _Evaluator
-from matc.semantics.table import MEANINGS
+from matc.semantics.table import (MEANINGS, affine_in, bitmap_node, geometry_layers, identity_input,
+                                  required_links)
 from matc.semantics.xp import ScalarMath
 
 SEMANTICS = Path(__file__).resolve().parent.parent / "matc" / "semantics"
@@ -43,3 +47,65 @@ def test_folded_meanings_read_no_scene():
     for t, meaning in MEANINGS.items():
         if meaning.constant:
             assert meaning.value.__module__.rsplit(".", 1)[1] + ".py" in FOLDED, t
+
+
+# --------------------------------------------------------------------------- per-type facts, read from the table
+
+def test_the_language_s_operators_are_the_blend_table_s():
+    from matc.backends.decompile import _OPS
+    from matc.frontend.builtins import BLEND_SYMBOLS
+    from matc.semantics.arithmetic import BLEND_OPS
+    assert BLEND_SYMBOLS == {"+": "ADD", "-": "SUBTRACT", "*": "MULTIPLY", "/": "DIVIDE"}
+    assert {t: op for t, (op, _) in _OPS.items()} == {t: o.operator for t, o in BLEND_OPS.items() if o.operator}
+    assert [t for t, o in BLEND_OPS.items() if o.operator is None] == [BlendType.FADE]
+
+
+def test_required_links_are_what_validate_and_decompile_ask_for():
+    from matc.backends.decompile import _required
+    fade, add = Blender(BlendType.FADE), Blender(BlendType.ADD)
+    assert required_links(fade) == ("data_a", "data_b", "control") == _required(fade)
+    assert required_links(add) == ("data_a", "data_b") == _required(add)
+    assert required_links(Blender(type=17)) == ("data_a", "data_b")     # no blend type: no control read
+    assert required_links(Noise()) == required_links(Texture()) == ("mapping",)
+    assert required_links(Clamp()) == ("data",)
+    assert required_links(Alternative()) == () and _required(Alternative()) == ("alt_a", "alt_b")
+    assert required_links("not a fragment") == ()
+    m = Material("m", {1: Blender(BlendType.FADE, data_a=None, data_b=None, control=None),
+                       2: Output(front=1)})
+    assert [d.code for d in validate(m)].count("E210") == 3
+
+
+def test_identities_are_exact_and_the_table_s():
+    one, pzero, nzero = (1.0,) * 3, (0.0,) * 3, (-0.0,) * 3
+    consts = {10: one, 11: pzero, 12: nzero}
+
+    def through(frag):
+        return identity_input(frag, consts.get)
+    assert through(Blender(BlendType.MULTIPLY, 1, 10)) == 1 and through(Blender(BlendType.MULTIPLY, 10, 2)) == 2
+    assert through(Blender(BlendType.DIVIDE, 1, 10)) == 1 and through(Blender(BlendType.DIVIDE, 10, 2)) is None
+    assert through(Blender(BlendType.SUBTRACT, 1, 11)) == 1 and through(Blender(BlendType.SUBTRACT, 1, 12)) is None
+    assert through(Blender(BlendType.ADD, 1, 12)) == 1 and through(Blender(BlendType.ADD, 1, 11)) is None
+    assert through(Blender(BlendType.FADE, 1, 2, 10)) == 1 and through(Blender(BlendType.FADE, 1, 2, 12)) == 2
+    assert through(Clamp(True, math.inf, math.inf, math.inf, 5)) == 5
+    assert through(Clamp(False, math.inf, math.inf, math.inf, 5)) is None
+    assert through(Matrix(data=5)) == 5 and through(Color(1.0, 1.0, 1.0)) is None
+
+
+def test_affine_and_lighting_facts():
+    from matc.runtime.maps import VARIANTS
+    lit = {t for t, m in MEANINGS.items() if m.lighting}
+    assert lit == {FragmentType.LIGHT, FragmentType.VOLUME, FragmentType.REFLECTION, FragmentType.TRANSPARENCY}
+    for variant in VARIANTS.values():        # an albedo map replaces every lighting fragment
+        assert {cls.TYPE for cls in variant} == lit
+    assert {t for t, m in MEANINGS.items() if m.reads_environment} == lit - {FragmentType.VOLUME}
+    mul = Blender(BlendType.MULTIPLY, 1, 2)
+    assert affine_in(mul, {"data_a"}) and not affine_in(mul, {"data_a", "data_b"})
+    assert affine_in(Blender(BlendType.FADE, 1, 2, 3), {"data_a", "data_b"})
+    assert not affine_in(Blender(BlendType.FADE, 1, 2, 3), {"control"})
+    assert not affine_in(Blender(BlendType.DIVIDE, 1, 2), {"data_b"}) and affine_in(Matrix(data=1), {"data"})
+    assert not affine_in(Clamp(data=1), {"data"})
+
+
+def test_what_a_fragment_reads_from_the_scene():
+    assert geometry_layers(Geometry("a", "", "b")) == ("a", "b") and geometry_layers(Texture(3, "a")) == ()
+    assert bitmap_node(Texture(3)) == 3 and bitmap_node(Geometry("a")) is None and bitmap_node(None) is None

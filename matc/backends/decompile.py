@@ -40,6 +40,8 @@ from matc.diagnostics import Diagnostic, diag
 from matc.display import display, unsafe
 from matc.srgb import linear_to_hex_channel
 from matc.frontend.builtins import BUILTINS, CANONICAL_WORDS, CONSTANT_NAMES, ENUM_WORDS
+from matc.semantics.arithmetic import BLEND_OPS
+from matc.semantics.table import required_links
 
 MAX_INLINE_DEPTH = 6      # deeper expressions get an intermediate binding, for readability
 
@@ -182,8 +184,8 @@ _HINTS = {
 }
 _BLEND_HINTS = {ir.BlendType.FADE: "blend", ir.BlendType.ADD: "total", ir.BlendType.SUBTRACT: "diff",
                 ir.BlendType.MULTIPLY: "prod", ir.BlendType.DIVIDE: "ratio"}
-_OPS = {ir.BlendType.ADD: ("+", 1), ir.BlendType.SUBTRACT: ("-", 1),
-        ir.BlendType.MULTIPLY: ("*", 2), ir.BlendType.DIVIDE: ("/", 2)}
+_PRECEDENCE = {"+": 1, "-": 1, "*": 2, "/": 2}     # the grammar's, of its infix operators
+_OPS = {t: (op.operator, _PRECEDENCE[op.operator]) for t, op in BLEND_OPS.items() if op.operator}
 _ATOM, _UNARY = 4, 3
 _LABEL_OK = _IDENT
 
@@ -249,8 +251,7 @@ class _Decompiler:
                                  "(outputs are roots); written as 0")
                     self.zero.add(key)
                     r = None
-                if (isinstance(f, ir.Blender) and f.type != ir.BlendType.FADE and name == "control"
-                        and r is not None):
+                if isinstance(f, ir.Blender) and name not in required and r is not None:
                     self.note(i, f"a {f.type.name.lower()} blender with a control link, which "
                                  f"{f.type.name.lower()} ignores and the language cannot write; the control "
                                  "is kept as a binding of its own")
@@ -508,11 +509,9 @@ def _is_number(f, bound: bool) -> bool:
 
 
 def _required(f) -> tuple:
-    if isinstance(f, ir.Blender):
-        return ("data_a", "data_b", "control") if f.type == ir.BlendType.FADE else ("data_a", "data_b")
-    if isinstance(f, ir.Alternative):
-        return ("alt_a", "alt_b")
-    return tuple(n for n in ("data", "mapping") if hasattr(f, n))
+    # The language writes both paths of an alternative, though a graph may
+    # leave one out.
+    return ("alt_a", "alt_b") if isinstance(f, ir.Alternative) else required_links(f)
 
 
 def _succ(frags: dict, links: dict) -> dict:

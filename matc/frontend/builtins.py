@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from matc.ir.fragments import LightType, NoiseType, RampChannel, RampType
+from matc.semantics.arithmetic import BLEND_OPS
 
 REQUIRED = object()
 
@@ -153,4 +154,4 @@ OUTPUT_PARAMS = (Param("front", "frag", None), Param("back", "frag", None))
 #: Names usable as values anywhere.
 CONSTANT_NAMES = {"nan": float("nan"), "inf": float("inf")}
 
-BLEND_SYMBOLS = {"+": "ADD", "-": "SUBTRACT", "*": "MULTIPLY", "/": "DIVIDE"}
+BLEND_SYMBOLS = {op.operator: t.name for t, op in BLEND_OPS.items() if op.operator}

@@ -20,7 +20,8 @@ Rules, applied to each fragment once its inputs are done (topological order):
    block is the identity (semantics.arithmetic.matrix is exact there).  Each constant
    must hold the identity value in all three channels.
    NOT identities, deliberately: ``x+(+0)`` (``-0.0 + 0.0`` is ``+0.0``),
-   ``x-(-0)`` (the same sum), ``x*0`` (NaN and inf), ``0/x``.
+   ``x-(-0)`` (the same sum), ``x*0`` (NaN and inf), ``0/x``.  Which identities
+   hold is the semantics table's fact (``Meaning.identity``), beside the values.
    The fragment is then replaced by re-pointing every link to it at its input.
 3. A clamp of a clamp in the same direction becomes one clamp with the tighter
    limit: IEEE minimum (maximum) is associative, NaN propagating and -0 < +0
@@ -32,17 +33,13 @@ pass after this one removes them (and the inputs only they used).
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 
-from matc.ir.fragments import Blender, BlendType, Clamp, Color, Fragment, Material, Matrix, Output, relink
+from matc.ir.fragments import Clamp, Color, Fragment, Material, Output, relink
 from matc.ir.graph import successors, topological_order
-from matc.semantics.arithmetic import clamp as clamp_value, matrix_rows
-from matc.semantics.table import MEANINGS, constant_value, read_fields
+from matc.semantics.arithmetic import clamp as clamp_value
+from matc.semantics.table import MEANINGS, constant_value, identity_input, read_fields
 from matc.semantics.xp import SCALAR
-
-_ONE = (1.0, 1.0, 1.0)
-_IDENTITY_ROWS = (((0, 1.0),), ((1, 1.0),), ((2, 1.0),))
 
 
 @dataclass(frozen=True)
@@ -55,57 +52,6 @@ class FoldStats:
     @property
     def total(self) -> int:
         return self.constants + self.identities + self.clamps
-
-
-def _all(value, pred) -> bool:
-    return value is not None and all(pred(c) for c in value)
-
-
-def _is_pos_zero(x: float) -> bool:
-    return x == 0.0 and math.copysign(1.0, x) > 0
-
-
-def _is_neg_zero(x: float) -> bool:
-    return x == 0.0 and math.copysign(1.0, x) < 0
-
-
-def _identity_target(frag, const):
-    """The input that ``frag`` equals bit for bit, or None."""
-    if isinstance(frag, Blender):
-        a, b = frag.data_a, frag.data_b
-        ca, cb = const.get(a), const.get(b)
-        t = frag.type
-        if t == BlendType.MULTIPLY:
-            if cb == _ONE:
-                return a
-            if ca == _ONE:
-                return b
-        elif t == BlendType.DIVIDE:
-            if cb == _ONE:
-                return a
-        elif t == BlendType.SUBTRACT:
-            if _all(cb, _is_pos_zero):
-                return a
-        elif t == BlendType.ADD:
-            if _all(cb, _is_neg_zero):
-                return a
-            if _all(ca, _is_neg_zero):
-                return b
-        elif t == BlendType.FADE:
-            cc = const.get(frag.control)
-            if _all(cc, lambda c: c == 1.0):
-                return a
-            if _all(cc, lambda c: c == 0.0):
-                return b
-    elif isinstance(frag, Clamp):
-        if frag.min and all(x == math.inf for x in frag.limit):
-            return frag.data
-        if not frag.min and all(x == -math.inf for x in frag.limit):
-            return frag.data
-    elif isinstance(frag, Matrix):
-        if matrix_rows(frag) == _IDENTITY_ROWS:
-            return frag.data
-    return None
 
 
 def fold_constants_counted(material: Material) -> tuple[Material, FoldStats]:
@@ -147,7 +93,7 @@ def _fold(material: Material) -> tuple[Material, FoldStats, dict[int, tuple]]:
                 new[fid] = frag
                 n_const += 1
                 continue
-        target = _identity_target(frag, const)
+        target = identity_input(frag, const.get)
         if target is not None and target in frags and not isinstance(frags[target], Output):
             alias[fid] = target
             if target in const:

@@ -16,6 +16,7 @@ from matc.ir.printer import describe
 from matc.ir.graph import live, reachable, successors, topological_order
 from matc.passes.merge import equivalence_classes
 from matc.passes.ranges import value_ranges
+from matc.semantics.table import bitmap_node, geometry_layers
 
 #: Layer names Verse data uses by convention (reference-renderer-notes.md): geometry
 #: layers, and the layers of a bitmap node that a texture reads.
@@ -164,8 +165,7 @@ def _scene_needs(material: Material) -> dict[int, bool]:
     needs: dict[int, bool] = {}
     for fid in topological_order(succ):
         f = frags[fid]
-        own = isinstance(f, Texture) or (isinstance(f, Geometry) and any(
-            getattr(f, n) for n in ("layer_r", "layer_g", "layer_b")))
+        own = bitmap_node(f) is not None or bool(geometry_layers(f))
         needs[fid] = own or any(needs.get(r, True) for r in succ[fid])
     return needs
 

@@ -61,11 +61,12 @@ from dataclasses import dataclass
 from typing import Mapping, Optional
 
 from matc.diagnostics import MatcError
-from matc.ir.fragments import (Alternative, Blender, BlendType, Fragment, Output, Ramp, RampType, Texture,
+from matc.ir.fragments import (Alternative, Fragment, Output, Ramp, RampType, Texture,
                                fragment_key, link_fields, links)
 from matc.ir.graph import topological_order
 from matc.semantics.interval import (EVERYTHING, INF, Interval, ImageBounds, IntervalMath, Scene, Value,
                                      convex_hull, float32_safe)
+from matc.semantics.arithmetic import is_sum
 from matc.semantics.table import value
 from matc.semantics.xp import BLACK
 
@@ -287,7 +288,7 @@ def ramp_sum_leaves(frag: Fragment, fragments: Mapping[int, Fragment]) -> Option
     """The linear ramps an add blender sums, when that is all it sums (two
     or more, all reading one fragment): how matc.frontend.approximate lowers
     a built-in; None otherwise."""
-    if not (isinstance(frag, Blender) and frag.type == BlendType.ADD):
+    if not is_sum(frag):
         return None
     leaves, stack, seen = [], [frag], 0
     while stack:
@@ -295,7 +296,7 @@ def ramp_sum_leaves(frag: Fragment, fragments: Mapping[int, Fragment]) -> Option
         seen += 1
         if seen > _SUM_TREE_LIMIT:
             return None
-        if isinstance(f, Blender) and f.type == BlendType.ADD:
+        if is_sum(f):
             kids = [fragments.get(r) if r is not None else None for r in (f.data_a, f.data_b)]
             if any(k is None or k is f for k in kids):
                 return None

@@ -45,10 +45,11 @@ from dataclasses import dataclass
 from typing import Mapping, Optional
 
 from matc.diagnostics import Diagnostic, diag
-from matc.ir.fragments import BlendType, FragmentType, Material
+from matc.ir.fragments import FragmentType, Material
 from matc.ir.printer import describe
 from matc.passes.fold import known_constants
 from matc.passes.ranges import RangeAnalysis
+from matc.semantics.arithmetic import is_sum
 from matc.semantics.noise import UNTILED, Tiling
 from matc.semantics.noise_tables import PERIOD
 from matc.semantics.table import read_links, value
@@ -436,7 +437,7 @@ def ramp_sum(frags, fid: int, sums: dict) -> Optional[tuple]:
     frag = frags[fid]
     if frag.TYPE == FragmentType.RAMP and frag.points:
         return frag.mapping, (fid,)
-    if frag.TYPE == FragmentType.BLENDER and frag.type == BlendType.ADD:
+    if is_sum(frag):
         a, b = sums.get(frag.data_a), sums.get(frag.data_b)
         if a is not None and b is not None and a[0] == b[0]:
             return a[0], a[1] + b[1]

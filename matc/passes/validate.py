@@ -34,9 +34,10 @@ from typing import Optional
 
 from matc.diagnostics import Diagnostic, diag
 from matc.ir.fragments import (BOOL, ENUM, MATRIX16, MAX_FRAGMENTS, NAME, NAME_MAX_BYTES, NO_NODE, NODE,
-                  RAMP_MAX_POINTS, RAMP_POINTS, REAL, REF, Alternative, Blender, BlendType,
+                  RAMP_MAX_POINTS, RAMP_POINTS, REAL, REF, Alternative,
                   FRAGMENT_CLASSES, Fragment, Material, Output, RampPoint, Texture, is_id, wire_fields)
 from matc.ir.printer import describe
+from matc.semantics.table import required_links
 
 _U32_MAX = 0xFFFFFFFF
 
@@ -112,12 +113,6 @@ def ramp_position_problem(pts) -> Optional[tuple[str, str]]:
             return "E203", (f"point {i + 1} at position {b!r} does not come after point {i} at {a!r}; "
                             f"positions must be strictly increasing")
     return None
-
-
-def _required_links(frag) -> tuple[str, ...]:
-    if isinstance(frag, Blender):
-        return ("data_a", "data_b", "control") if frag.type == BlendType.FADE else ("data_a", "data_b")
-    return tuple(n for n in ("data", "mapping") if hasattr(frag, n))
 
 
 class _Checker:
@@ -252,7 +247,7 @@ class _Checker:
             self.report(code, fid, frag, f"{where}: {why}")
 
     def links(self, fid, frag):
-        for name in _required_links(frag):
+        for name in required_links(frag):
             if getattr(frag, name) is None:
                 why = " (a fade mixes A and B by it)" if name == "control" else ""
                 self.report("E210", fid, frag, f"field '{name}' is not linked; it needs {_NEEDS[name]}{why}")

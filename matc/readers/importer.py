@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
-from matc.ir import fragments as ir
+from matc.semantics.table import bitmap_node
 from matc.diagnostics import INPUT, MatcError, Outcome, Severity, dedupe, diag, has_errors
 from matc.display import display, display_path
 from matc.system.inputs import ReadError, read_input, read_source, sniff, source_name, source_path
@@ -90,8 +90,7 @@ def import_source(source, *, input_format: Optional[str] = None, bitmap_dir: Opt
         return Imported(diagnostics=diags + [nothing])
 
     # Bitmaps a texture names, written as images the bake can be pointed at.
-    used = sorted({f.bitmap for m in materials for f in m.fragments.values()
-                   if isinstance(f, ir.Texture) and f.bitmap in bitmaps})
+    used = sorted({bitmap_node(f) for m in materials for f in m.fragments.values() if bitmap_node(f) in bitmaps})
     images: dict = {}
     if used and not no_bitmaps and bitmap_dir is not None:
         from matc.system.atomic import guard_outputs
@@ -103,7 +102,7 @@ def import_source(source, *, input_format: Optional[str] = None, bitmap_dir: Opt
             return Imported(diagnostics=[*diags, *e.diagnostics])
         images = _write_bitmaps([bitmaps[n] for n in used], bitmap_dir, bitmap_stem or Path(name).stem, diags)
     for k, m in enumerate(materials):
-        mine = sorted({f.bitmap for f in m.fragments.values() if isinstance(f, ir.Texture) and f.bitmap in bitmaps})
+        mine = sorted({bitmap_node(f) for f in m.fragments.values() if bitmap_node(f) in bitmaps})
         for n in mine:
             bm = bitmaps[n]
             if n in images:

@@ -37,9 +37,10 @@ from matc.runtime.context import (DEFAULT_LAYERS, BakeContext, Environment, Ligh
                       normalize)
 from matc.diagnostics import Diagnostic, MatcError, dedupe, diag
 from matc.display import display, display_path
-from matc.ir.fragments import NO_NODE, Alternative, Geometry, Material, Output, Span, Texture, links, relink
+from matc.ir.fragments import NO_NODE, Alternative, Material, Output, Span, links, relink
 from matc.limits import MAX_JSON_DEPTH, MAX_TEXT_BYTES
 from matc.readers import schema_check
+from matc.semantics.table import bitmap_node, geometry_layers
 
 SIDES = ("front", "back")
 
@@ -506,11 +507,19 @@ def _unreadable(material: Material, scene: Scene) -> set[int]:
     return seen
 
 
+def _missing(f, scene: Scene) -> tuple[list, Optional[int]]:
+    """The geometry layers and the bitmap node fragment ``f`` itself reads
+    that ``scene`` lacks (E700)."""
+    layers = [n for n in geometry_layers(f) if n not in scene.layers] if scene.layers is not None else []
+    node = bitmap_node(f)
+    lacks_node = node is not None and scene.bitmaps is not None and node not in scene.bitmaps
+    return layers, node if lacks_node else None
+
+
 def _lacks(f, scene: Scene) -> bool:
     """Whether fragment ``f`` itself reads a layer or bitmap the scene lacks."""
-    if isinstance(f, Geometry) and scene.layers is not None:
-        return any(n and n not in scene.layers for n in (f.layer_r, f.layer_g, f.layer_b))
-    return isinstance(f, Texture) and scene.bitmaps is not None and f.bitmap not in scene.bitmaps
+    layers, node = _missing(f, scene)
+    return bool(layers) or node is not None
 
 
 def _pick(fid: int, alt: Alternative, scene: Scene, unreadable: set) -> tuple[Optional[int], str]:
@@ -614,13 +623,12 @@ def apply_scene(material: Material, scene: Optional[Scene]) -> tuple[Material, l
     # 3. what remains must exist in the scene
     for fid in live(m):
         f = m.fragments[fid]
-        if isinstance(f, Geometry) and scene.layers is not None:
-            for n in (f.layer_r, f.layer_g, f.layer_b):
-                if n and n not in scene.layers:
-                    diags.append(diag("E700", f"material '{material.name}' reads geometry layer '{n}', which "
-                                              f"scene {scene.path or ''} does not have (it has: "
-                                              f"{', '.join(scene.layers) or 'none'})", f.span))
-        if isinstance(f, Texture) and scene.bitmaps is not None and f.bitmap not in scene.bitmaps:
+        layers, node = _missing(f, scene)
+        for n in layers:
+            diags.append(diag("E700", f"material '{material.name}' reads geometry layer '{n}', which "
+                                      f"scene {scene.path or ''} does not have (it has: "
+                                      f"{', '.join(scene.layers) or 'none'})", f.span))
+        if node is not None:
             diags.append(diag("E700", f"material '{material.name}' reads bitmap node {f.bitmap}, which scene "
                                       f"{scene.path or ''} does not have (it has: "
                                       f"{', '.join(map(str, scene.bitmaps)) or 'none'})", f.span))

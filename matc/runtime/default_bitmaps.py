@@ -14,7 +14,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Iterable
 
-from matc.ir.fragments import Material, Texture
+from matc.ir.fragments import Material
+from matc.semantics.table import bitmap_node
 from matc.system.inputs import source_path
 
 EXTENSIONS = (".png", ".exr")       # looked for in this order
@@ -23,7 +24,7 @@ FOLDER = "bitmaps"
 
 def bitmap_nodes(materials: Iterable[Material]) -> set[int]:
     """The bitmap nodes the texture fragments of ``materials`` read."""
-    return {f.bitmap for m in materials for f in m.fragments.values() if isinstance(f, Texture)}
+    return {bitmap_node(f) for m in materials for f in m.fragments.values() if bitmap_node(f) is not None}
 
 
 def default_bitmaps(source, nodes: Iterable[int]) -> dict[int, str]:

@@ -70,11 +70,11 @@ from matc.runtime.context import BakeContext, bake_directions, normalize
 from matc.diagnostics import Diagnostic, MatcError, diag
 from matc.display import display
 from matc.limits import MAX_BITMAP_TEXELS, MAX_ENVIRONMENT_TEXELS, MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, MAX_ROW_SAMPLES, MAX_SAMPLES
-from matc.ir.fragments import Fragment, FragmentType, Geometry, Light, Material, Reflection, Texture, Transparency
+from matc.ir.fragments import Fragment, FragmentType, Material, Texture
 from matc.passes.fold import known_constants
 from matc.runtime.noise import NoiseMath
 from matc.semantics.lighting import point_light
-from matc.semantics.table import read_links as reads, value
+from matc.semantics.table import bitmap_node, geometry_layers, meaning, read_links as reads, value
 
 # --------------------------------------------------------------------------- images
 
@@ -255,9 +255,6 @@ def needed(material: Material, root: int, context: BakeContext) -> list[int]:
     return needed_fragments(material, root, lambda frag, fid: reads(frag, fid, context))
 
 
-_ENV_READERS = (Light, Reflection, Transparency)
-
-
 def check_context(material: Material, output: str, side: str, context: BakeContext,
                   points: Optional[Mapping] = None, root: Optional[int] = None) -> list[Diagnostic]:
     """What the context lacks for this output side (or for fragment ``root``):
@@ -274,16 +271,16 @@ def check_context(material: Material, output: str, side: str, context: BakeConte
     env_needed = False
     for fid in order:
         frag = material.fragments[fid]
-        if isinstance(frag, Geometry):
-            for layer in (frag.layer_r, frag.layer_g, frag.layer_b):
-                if layer and layer not in context.layers and f"layer:{layer}" not in points \
-                        and layer not in seen:
-                    seen.add(layer)
-                    diags.append(diag("E700", f"the material reads geometry layer '{layer}', which the bake "
-                                              f"context lacks; provide it with --layer {layer}=SOURCE (u, v, "
-                                              f"x, y, z, position, normal or numbers) or in the scene file",
-                                      frag.span))
-        elif isinstance(frag, Texture):
+        if meaning(frag).reads_environment:
+            env_needed = True
+        for layer in geometry_layers(frag):
+            if layer not in context.layers and f"layer:{layer}" not in points and layer not in seen:
+                seen.add(layer)
+                diags.append(diag("E700", f"the material reads geometry layer '{layer}', which the bake "
+                                          f"context lacks; provide it with --layer {layer}=SOURCE (u, v, "
+                                          f"x, y, z, position, normal or numbers) or in the scene file",
+                                  frag.span))
+        if bitmap_node(frag) is not None:
             if frag.bitmap not in context.bitmaps:
                 if ("bitmap", frag.bitmap) not in seen:
                     seen.add(("bitmap", frag.bitmap))
@@ -302,8 +299,6 @@ def check_context(material: Material, output: str, side: str, context: BakeConte
                     diags.append(diag("E700", f"bitmap node {frag.bitmap} ({img.path}) has no layer '{layer}'; "
                                               f"its channels are {', '.join(img.channels)} (color_r/g/b/a "
                                               f"read R, G, B, A)", frag.span))
-        elif isinstance(frag, _ENV_READERS):
-            env_needed = True
     if env_needed:
         diags.extend(d for d in environment_problems(context) if d not in diags)
     return diags

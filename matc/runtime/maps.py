@@ -26,20 +26,20 @@ from dataclasses import dataclass
 from typing import Optional
 
 from matc.diagnostics import MatcError, diag
-from matc.ir.fragments import (Alternative, Blender, BlendType, Color, Light, Material, Matrix, Reflection,
-                               Transparency, Volume, relink)
+from matc.ir.fragments import (Alternative, Blender, BlendType, Color, Light, Material, Reflection, Transparency,
+                               Volume, link_fields, relink)
 from matc.ir.printer import describe
 from matc.runtime.context import BakeContext
-from matc.semantics.table import read_links
+from matc.semantics.table import affine_in, meaning, read_links
 
 #: The maps matc defines beyond the material's own output labels.
 DEFINED_MAPS = ("color", "albedo", "normal", "height", "reflection")
 NORMAL_CONVENTIONS = ("opengl", "directx")
 HEIGHT_RANGES = ("normalized", "absolute")
 
-_LIGHTING = (Light, Volume, Reflection, Transparency)
 _ONE, _ZERO = (1.0, 1.0, 1.0), (0.0, 0.0, 0.0)
-#: What each lighting fragment is replaced by, per variant of the lighting.
+#: What each lighting fragment (semantics.table's ``lighting``) is replaced by,
+#: per variant of the lighting.
 VARIANTS = {
     "albedo": {Light: _ONE, Volume: _ONE, Reflection: _ZERO, Transparency: _ZERO},
     "reflection_on": {Light: _ZERO, Volume: _ZERO, Reflection: _ONE, Transparency: _ZERO},
@@ -136,7 +136,7 @@ def _lit(material: Material, order: list, context: BakeContext) -> set:
     lit: set = set()
     for fid in order:
         frag = material.fragments[fid]
-        if isinstance(frag, _LIGHTING) or any(r in lit for r in read_links(frag, fid, context)):
+        if meaning(frag).lighting or any(r in lit for r in read_links(frag, fid, context)):
             lit.add(fid)
     return lit
 
@@ -145,18 +145,7 @@ def _affine_in_lighting(frag, fid, lit: set, context) -> bool:
     """Whether ``frag`` is an affine function of its lit inputs (given the
     others), so that a colour built of such steps is a sum of terms
     ``factor x lighting`` plus a part without lighting."""
-    if isinstance(frag, (Matrix, Alternative)):
-        return True
-    if isinstance(frag, Blender):
-        a, b, c = (getattr(frag, n) in lit for n in ("data_a", "data_b", "control"))
-        if frag.type in (BlendType.ADD, BlendType.SUBTRACT):
-            return True
-        if frag.type == BlendType.MULTIPLY:
-            return not (a and b)
-        if frag.type == BlendType.DIVIDE:
-            return not b
-        return not c        # fade: affine in a and b for a fixed control
-    return False
+    return affine_in(frag, {n for n in link_fields(frag) if getattr(frag, n) in lit})
 
 
 def not_separable(material: Material, root: int, context: BakeContext) -> list:
@@ -169,7 +158,7 @@ def not_separable(material: Material, root: int, context: BakeContext) -> list:
     out = []
     for fid in order:
         frag = material.fragments[fid]
-        if fid in lit and not isinstance(frag, _LIGHTING) \
+        if fid in lit and not meaning(frag).lighting \
                 and any(r in lit for r in read_links(frag, fid, context)) \
                 and not _affine_in_lighting(frag, fid, lit, context):
             found = diag("W710", f"albedo of material '{material.name}': {describe(fid, frag, material.ids_written)}"
@@ -209,7 +198,7 @@ class _Builder:
             if fid not in lit:
                 continue
             frag = self.material.fragments[fid]
-            if isinstance(frag, _LIGHTING):
+            if meaning(frag).lighting:
                 r, g, b = constants[type(frag)]
                 new = Color(red=r, green=g, blue=b, span=frag.span, name=frag.name)
             else:
