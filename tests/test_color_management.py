@@ -7,8 +7,10 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import struct
 import zlib
+from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
@@ -24,7 +26,9 @@ from matc.ir.graph import same_graph
 from matc.passes import run_pipeline
 from matc.runtime.bake import BakeSettings, bake_array, bake_to_file
 from matc.runtime.image_files import REC709_CHROMATICITIES
-from matc.srgb import hex_levels, hex_to_linear, srgb_encode
+from matc.runtime.evaluate import srgb_to_linear
+from matc.runtime.preview import srgb_bytes
+from matc.srgb import hex_levels, hex_to_linear, srgb_decode, srgb_decode_array, srgb_encode
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MARBLE = os.path.join(ROOT, "stdlib_materials", "marble.mat")
@@ -54,6 +58,21 @@ def test_every_hex_level_encodes_back_to_itself_and_the_table_rises():
     assert all(a < b for a, b in zip(levels, levels[1:]))
     back = np.floor(srgb_encode(np.array(levels)) * 255 + 0.5)
     assert np.array_equal(back, np.arange(256))
+
+
+def test_the_srgb_curve_is_written_once_and_its_forms_agree():
+    # matc.srgb holds the curve's constants; no other module spells them out
+    pattern = re.compile(r"0\.04045|0\.0031308|12\.92|1\.055")
+    spelt = sorted(str(p.relative_to(ROOT)) for p in Path(ROOT, "matc").rglob("*.py")
+                   if p.name != "srgb.py" and pattern.search(p.read_text(encoding="utf-8")))
+    assert spelt == []
+    levels = np.arange(256) / 255.0
+    scalar = np.array([srgb_decode(c) for c in levels])
+    array = srgb_decode_array(levels)
+    exact = np.array(hex_levels())
+    assert np.allclose(scalar, exact, rtol=1e-14, atol=0) and np.allclose(array, exact, rtol=1e-14, atol=0)
+    assert np.allclose(srgb_to_linear(levels.astype(np.float32)), exact, rtol=2 ** -22, atol=1e-30)
+    assert np.array_equal(srgb_bytes(exact), np.arange(256))
 
 
 def test_rgb_and_numbers_stay_linear_and_linear_hex_keeps_the_digits():

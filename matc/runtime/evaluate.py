@@ -69,6 +69,7 @@ import numpy as np
 from matc.runtime.context import BakeContext, bake_directions, normalize
 from matc.diagnostics import Diagnostic, MatcError, diag
 from matc.display import display
+from matc.srgb import srgb_decode_array
 from matc.limits import MAX_BITMAP_TEXELS, MAX_ENVIRONMENT_TEXELS, MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, MAX_ROW_SAMPLES, MAX_SAMPLES
 from matc.ir.fragments import Fragment, FragmentType, Material, Texture
 from matc.passes.fold import known_constants
@@ -115,8 +116,7 @@ class Image:
 def srgb_to_linear(c):
     """The sRGB decoding curve, in float64 rounded once to float32 (numpy's
     float32 power differs in the last bit between CPUs)."""
-    c = np.asarray(c, dtype=np.float32).astype(np.float64)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
+    return srgb_decode_array(np.asarray(c, dtype=np.float32).astype(np.float64)).astype(np.float32)
 
 
 _IMAGES: dict = {}

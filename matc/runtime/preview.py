@@ -62,6 +62,7 @@ from matc.runtime.context import STUDIO_ENVIRONMENT, BakeContext, Environment, L
 from matc.runtime.tonemap import DisplayTransform
 from matc.diagnostics import MatcError, diag
 from matc.display import display
+from matc.srgb import srgb_encode
 from matc.runtime.evaluate import evaluate, image_size_problems, needed, output_root, sample_offsets
 from matc.ir.fragments import Animation, Geometry, Material, Transparency
 from matc.limits import MAX_IMAGE_SIDE, MAX_PREVIEW_FRAMES as MAX_FRAMES, MAX_PREVIEW_SIZE, MAX_SHEET_WIDTH
@@ -376,10 +377,7 @@ def srgb_bytes(linear: np.ndarray) -> np.ndarray:
     """Linear colour -> 8-bit sRGB (IEC 61966-2-1), clipped to [0, 1]: the
     encoding of texture data (the gallery's bitmaps), not a picture's display
     transform (matc.runtime.tonemap)."""
-    with np.errstate(all="ignore"):
-        x = np.clip(np.nan_to_num(np.asarray(linear, dtype=np.float64), nan=0.0), 0.0, 1.0)
-        s = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
-    return np.floor(s * 255.0 + 0.5).astype(np.uint8)
+    return np.floor(srgb_encode(linear) * 255.0 + 0.5).astype(np.uint8)
 
 
 IMAGE_KINDS = {".png": "png", ".exr": "exr", ".gif": "gif"}

@@ -35,6 +35,8 @@ from typing import Optional
 
 import numpy as np
 
+from matc.srgb import srgb_encode
+
 CANDIDATES = (1, 4, 9, 16, 25, 36, 49, 64)
 REFERENCE_SAMPLES = 256
 PROBE_PIXELS = 1024
@@ -89,7 +91,7 @@ class Encoding:
             return x
         x = np.clip(np.nan_to_num(x, nan=0.0), 0.0, 1.0)
         if self.srgb:
-            x = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
+            x = srgb_encode(x)
         return x
 
     def step(self, reference: np.ndarray) -> np.ndarray:
