@@ -5,15 +5,19 @@ from __future__ import annotations
 import math
 import re
 from pathlib import Path
+from typing import Generic, Protocol
 
 from matc.backends.glsl.record import Recorder
+from matc.passes.tiling import ShapeMath
+from matc.runtime.numpy_xp import NumpyMath
+from matc.semantics.interval import IntervalMath
 from matc.ir.fragments import (Alternative, Blender, BlendType, Clamp, Color, FragmentType, Geometry, Material,
                                Matrix, Noise, Output, Texture)
 from matc.passes.validate import validate
 from matc.runtime.evaluate import _Evaluator
 from matc.semantics.table import (MEANINGS, affine_in, bitmap_node, geometry_layers, identity_input,
                                   required_links)
-from matc.semantics.xp import ScalarMath
+from matc.semantics.xp import Arithmetic, Namespace, ScalarMath, Scene
 
 SEMANTICS = Path(__file__).resolve().parent.parent / "matc" / "semantics"
 #: what the folder's meanings use: the fragments it folds
@@ -33,14 +37,45 @@ def test_every_fragment_type_has_one_meaning():
         assert (meaning.value is None) == (t == FragmentType.OUTPUT), t
 
 
-def test_every_namespace_provides_what_the_meanings_use():
+def _members(protocol) -> set:
+    """The methods a Protocol declares, its bases' included."""
+    return {n for k in protocol.__mro__ if k not in (object, Protocol, Generic)
+            for n in vars(k) if not n.startswith("_")}
+
+
+def _own_methods(cls) -> set:
+    """The public methods ``cls`` and its matc bases define."""
+    return {n for k in cls.__mro__ if k.__module__.startswith("matc.")
+            for n, v in vars(k).items() if not n.startswith("_") and callable(getattr(cls, n, None))}
+
+
+#: Every namespace the meanings are realised in, and the layer of the contract it implements.
+NAMESPACES = {ScalarMath: Arithmetic, NumpyMath: Arithmetic, ShapeMath: Scene, IntervalMath: Namespace,
+              _Evaluator: Namespace, Recorder: Namespace}
+
+
+def test_the_contract_is_what_the_meanings_use():
     used = _used(SEMANTICS.glob("*.py"))
     assert {"div", "where", "sum_lights", "texel", "by_environment", "noise"} <= used   # the scan sees them
-    for cls in (_Evaluator, Recorder):
-        missing = sorted(n for n in used if not hasattr(cls, n))
+    assert _members(Namespace) == used
+    assert _members(Arithmetic) >= _used(SEMANTICS / f for f in FOLDED)
+    assert _members(Arithmetic) < _members(Scene) < _members(Namespace)
+
+
+def test_every_namespace_implements_its_layer_of_the_contract():
+    for cls, protocol in NAMESPACES.items():
+        missing = sorted(_members(protocol) - _own_methods(cls))
         assert not missing, (cls.__name__, missing)
-    missing = sorted(n for n in _used(SEMANTICS / f for f in FOLDED) if not hasattr(ScalarMath, n))
-    assert not missing, missing
+
+
+def test_no_namespace_keeps_a_method_nothing_calls():
+    # A method outside the contract must be the namespace's own helper: some
+    # code of matc calls it (env_mean, once in two namespaces, was called by none).
+    source = "\n".join(p.read_text(encoding="utf-8") for p in (SEMANTICS.parent).rglob("*.py"))
+    calls = set(re.findall(r"\.(\w+)\b(?!\s*=)", source)) | set(re.findall(r"getattr\([^,]+, \"(\w+)\"", source))
+    for cls, protocol in NAMESPACES.items():
+        stale = sorted(n for n in _own_methods(cls) - _members(Namespace) if n not in calls)
+        assert not stale, (cls.__name__, stale)
 
 
 def test_folded_meanings_read_no_scene():

@@ -297,9 +297,6 @@ class ShapeMath:
     def env_ground(self):
         return tuple(self.ctx.environment.ground)
 
-    def env_mean(self):
-        return (PERIODIC,) * 3
-
     def animation(self, label: str):
         return tuple(float(c) for c in self.ctx.animation(label))
 

@@ -610,19 +610,6 @@ class IntervalMath:
         nine numbers per channel, known exactly once the image is read."""
         return tuple(tuple(self.const(c) for c in k) for k in self.scene.environment_irradiance())
 
-    def env_mean(self):
-        """The image's weighted mean: within each channel's hull (its sum of
-        a million texels is rounded, hence the margin)."""
-        img = self.scene.environment_image()
-        out = []
-        for c in range(3):
-            iv = img.channels[min(c, len(img.channels) - 1)]
-            if iv.bounded and not iv.empty:
-                m = 1e-9 * max(abs(iv.lo), abs(iv.hi))
-                iv = Interval(iv.lo - m, iv.hi + m, iv.may_nan)
-            out.append(Value(iv))
-        return tuple(out)
-
     @staticmethod
     def image_size(img: ImageBounds):
         return img.width, img.height

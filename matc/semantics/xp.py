@@ -1,34 +1,144 @@
-"""The array namespace ``xp`` the fragment meanings are written against, and
-its realisation for plain Python floats.
+"""The array namespace ``xp`` the fragment meanings are written against (the
+contract, as ``typing.Protocol`` classes), and its realisation for plain
+Python floats.
 
 Values are scalars of the namespace (a float, a numpy array, a recorded GLSL
-expression); colours are triples of them.  ``+``, ``-``, ``*``, unary ``-`` and
-the comparisons are the operators (IEEE 754 for floats, numpy arrays and the
-recorder's nodes alike); everything else is a method:
+expression, an interval, a tiling shape); colours are triples of them.  ``+``,
+``-``, ``*``, unary ``-`` and the comparisons are the operators (IEEE 754 for
+floats, numpy arrays and the recorder's nodes alike); everything else is a
+method of one of three layers of the contract:
 
-* ``const(x)``: the number ``x`` (a field of the fragment) as a namespace value
-  (the evaluator's dtype, a float32 literal in GLSL);
-* ``div(a, b)``: IEEE division (no ZeroDivisionError, no driver folding);
-* ``minimum``/``maximum``: IEEE 754-2019 (NaN propagates, -0.0 < +0.0);
-* ``relu(x)``: ``max(x, 0)``, NaN propagating, +0.0 for -0.0 (numpy's ``maximum(x, 0)``);
-* ``sqrt``, ``where(cond, a, b)``, ``isnan``;
-* ``segment(v, positions)``: the first i with positions[i] <= v <
-  positions[i+1], else -1; ``take(seq, i)``: ``seq[i]`` of a tuple of numbers.
+* :class:`Arithmetic`: what the folded meanings use (matc.passes.fold folds in
+  ScalarMath); every namespace has it;
+* :class:`Scene`: the surface, the lights and the environment's colours, for
+  namespaces that evaluate a surface (the folder's does not: those fragments
+  are never constant);
+* :class:`Namespace`: also noise, bitmap and image look-ups (the tiling
+  analysis reads noise and textures itself, so its namespace stops at Scene).
 
-Namespaces that evaluate a surface also provide the scene (the folder's does
-not: those fragments are never constant): ``surface(name)`` (a triple:
-``position``, ``normal``, ``eye``, ``view``), ``layer(name, channel)``,
-``sum_lights(f)`` (the sum over the scene's lights of ``f(colour, L,
-attenuation)``, a triple, starting from zero), ``noise(base, x, y, z)``
-(``base`` "perlin" or "point", NaN where a coordinate is not finite),
-``animation(label)``, the environment's values and branch
-(:mod:`matc.semantics.environment`) with ``atan2`` and ``asin``, and the
-bitmaps' ``bitmap(frag)``, ``image_size``, ``texel`` with the integer steps of
-a look-up (:mod:`matc.semantics.bitmap`).
+tests/test_semantics.py checks that the Protocols are exactly what the
+meanings use, and that each namespace implements its layer.
 """
 from __future__ import annotations
 
 import math
+from typing import Callable, Protocol
+
+
+class Arithmetic(Protocol):
+    """The operations of the meanings that fold (semantics.arithmetic, .ramp)."""
+
+    def const(self, x):
+        """The number ``x`` (a field of the fragment) as a namespace value (the
+        evaluator's dtype, a float32 literal in GLSL)."""
+
+    def div(self, a, b):
+        """IEEE division (no ZeroDivisionError, no driver folding)."""
+
+    def minimum(self, a, b):
+        """IEEE 754-2019 minimum (NaN propagates, -0.0 < +0.0)."""
+
+    def maximum(self, a, b):
+        """IEEE 754-2019 maximum."""
+
+    def relu(self, a):
+        """``max(a, 0)``, NaN propagating, +0.0 for -0.0 (numpy's ``maximum(a, 0)``)."""
+
+    def sqrt(self, a):
+        """IEEE square root (NaN below zero)."""
+
+    def where(self, cond, a, b):
+        """``a`` where ``cond`` holds, else ``b``."""
+
+    def isnan(self, a):
+        """Whether ``a`` is NaN."""
+
+    def segment(self, v, positions):
+        """The first i with positions[i] <= v < positions[i+1], else -1."""
+
+    def take(self, seq, i):
+        """``seq[i]`` of a tuple of numbers."""
+
+
+class Scene(Arithmetic, Protocol):
+    """The surface point, the lights and the environment's colours."""
+
+    def surface(self, name: str):
+        """A triple: ``position``, ``normal``, ``eye`` or ``view``."""
+
+    def layer(self, name: str, channel: int):
+        """Channel ``channel`` of geometry layer ``name``."""
+
+    def sum_lights(self, lit: Callable):
+        """The sum over the scene's lights of ``lit(colour, L, attenuation)``,
+        a triple, starting from zero."""
+
+    def animation(self, label: str):
+        """The animated value ``label``, a triple."""
+
+    def by_environment(self, uniform: Callable, sky: Callable, image: Callable):
+        """The result of the branch for the environment's kind
+        (matc.semantics.environment)."""
+
+    def env_color(self):
+        """A uniform environment's colour."""
+
+    def env_zenith(self):
+        """A sky's colour at the zenith."""
+
+    def env_ground(self):
+        """A sky's colour at the ground."""
+
+
+class Namespace(Scene, Protocol):
+    """Also noise, bitmaps, an image environment and the integer steps of a
+    look-up (matc.semantics.bitmap)."""
+
+    def noise(self, base: str, x, y, z, period: tuple = ()):
+        """``base`` "perlin" or "point"; NaN where a coordinate is not finite;
+        ``period``: the lattice's period per axis (matc.semantics.noise)."""
+
+    def bitmap(self, frag):
+        """A texture's image and the channel each of its layers reads."""
+
+    def image_size(self, image):
+        """(width, height) of an image."""
+
+    def texel(self, image, channel: int, row, column):
+        """One channel of the texel at integer (row, column)."""
+
+    def env_bitmap(self):
+        """An image environment's image and the channel of each colour channel."""
+
+    def env_irradiance(self):
+        """An image environment's irradiance coefficients."""
+
+    def atan2(self, y, x):
+        """The angle of (x, y)."""
+
+    def asin(self, x):
+        """The arc sine."""
+
+    def floor(self, a):
+        """The largest whole number at most ``a``."""
+
+    def isfinite(self, a):
+        """Whether ``a`` is neither infinite nor NaN."""
+
+    def to_int(self, a):
+        """A whole value as an integer of the namespace."""
+
+    def to_float(self, n):
+        """An integer of the namespace as a value."""
+
+    def imin(self, a, b):
+        """Integer minimum."""
+
+    def imod(self, a, b):
+        """Integer modulo, the sign of ``b`` (Python's ``%``)."""
+
+    def iclamp(self, a, low, high):
+        """``a`` clamped to [low, high], integers."""
 
 
 class ScalarMath:
