@@ -207,19 +207,6 @@ def _is_grey(f, value: float) -> bool:
     return isinstance(f, ir.Color) and all(same_float(c, value) for c in f.rgb)
 
 
-@dataclass
-class _Mat:
-    m: ir.Material
-    diags: list
-    frags: dict = field(default_factory=dict)
-    uses: dict = field(default_factory=dict)
-    bound: set = field(default_factory=set)
-    names: dict = field(default_factory=dict)
-    consumed: set = field(default_factory=set)
-    links: dict = field(default_factory=dict)   # (id, field) -> id or None, after fixes
-    zero_links: set = field(default_factory=set)   # (id, field) written as 0
-
-
 class _Decompiler:
     def __init__(self, m: ir.Material, diags: list):
         self.m = m

@@ -492,6 +492,3 @@ class Program:
     """Everything compiled from one input: its materials, in source order."""
     materials: tuple[Material, ...]
     source: Optional[str] = None  # the input's path, for messages
-
-    def with_materials(self, materials) -> "Program":
-        return dataclasses.replace(self, materials=tuple(materials))

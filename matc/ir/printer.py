@@ -21,7 +21,7 @@ from typing import Mapping, Optional
 
 from matc.display import display, json_safe
 from matc.ir.fragments import (BOOL, ENUM, IDENTITY16, MATRIX16, NAME, NO_NODE, NODE, RAMP_POINTS, REAL, REF,
-                 Blender, Clamp, Color, Fragment, Material, Output, Program, RampPoint, wire_fields)
+                 Blender, Clamp, Color, Fragment, Material, Output, RampPoint, wire_fields)
 
 # The field that names the fragment's flavour, printed as a word after the type.
 _SELECTOR = {"Light": "type", "Noise": "type", "Blender": "type", "Ramp": "type"}
@@ -152,8 +152,3 @@ def format_material(material: Material, ranges: Optional[Mapping[int, object]] =
         where = f" @ {b.span}" if b.span is not None else ""
         lines.append(display(f"  let {b.name} = %{b.fragment}   # uses: {b.uses}{where}", limit=None))
     return "\n".join(lines) + "\n"
-
-
-def format_program(program: Program) -> str:
-    """Every material's dump, separated by blank lines."""
-    return "\n".join(format_material(m) for m in program.materials)

@@ -67,10 +67,6 @@ class Index:
         return next((i for i in self.module.items if not isinstance(i, A.ImportDecl)
                      and contains(i.span, line, col)), None)
 
-    def call_at(self, line: int, col: int) -> Optional[A.Call]:
-        """The innermost call whose name is under the cursor."""
-        return next((c for c in self.calls if contains(c.func_span, line, col)), None)
-
 
 def contains(span: Optional[Span], line: int, col: int) -> bool:
     """Whether (line, col) lies in the span, its end included (a cursor just
