@@ -4,9 +4,11 @@ The commands (matc/commands/) are this plus option parsing and rendering.
 
 An input is a path, "-" (standard input) or a :class:`Source` (text or bytes
 with a name).  Every result has ``.diagnostics`` (matc.diagnostics.Diagnostic,
-formatted only by matc.report), ``.ok`` (no error among them) and
-``.exit_status()`` (what the command would exit with, by the one rule in
-matc.diagnostics.exit_status).  Importing this module loads neither numpy
+formatted only by matc.report), ``.sources`` (the texts they point into, for
+``matc.report.format_text(res.diagnostics, sources=res.sources)``), ``.ok``
+(no error among them) and ``.exit_status()`` (what the command would exit
+with, by the one rule in matc.diagnostics.exit_status).  Each call is a run
+of its own (matc.system.run_state): nothing it read stays behind it.  Importing this module loads neither numpy
 nor OpenImageIO; bake_texture, render_preview and bench load them when called.
 
     compile(sources, target=...)  -> Compiled   bytes / JSON / GLSL       matc compile
@@ -28,6 +30,7 @@ from matc.compiler import compile_paths, emit, lint_inputs
 from matc.diagnostics import MatcError, Outcome, exit_status
 from matc.display import display, display_path
 from matc.system.inputs import Source, read_text, source_name, split_bom
+from matc.system.run_state import in_run
 from matc.ir.fragments import Program
 
 __all__ = ["Source", "ContextOptions", "exit_status", "compile", "lint", "fmt", "import_", "bake_texture",
@@ -54,7 +57,8 @@ def __getattr__(name):
     if name in _ELSEWHERE:
         import importlib
         module, attr = _ELSEWHERE[name]
-        return getattr(importlib.import_module(module), attr)
+        got = getattr(importlib.import_module(module), attr)
+        return got if isinstance(got, type) else in_run(got)
     raise AttributeError(f"module 'matc.api' has no attribute {name!r}")
 
 
@@ -82,6 +86,7 @@ class Compiled(Outcome):
     stage: Optional[str] = None
 
 
+@in_run
 def compile(sources, *, target: str = "bytes", optimise: bool = True, emit_ir: bool = False,
             input_format: Optional[str] = None, materials: Optional[Sequence[str]] = None, scene=None,
             node_id: int = 0, create_node: bool = False, real64_order: str = "reference",
@@ -152,6 +157,7 @@ class Linted(Outcome):
         return exit_status(self.diagnostics, fail_on=None, findings=self.failing)
 
 
+@in_run
 def lint(sources, *, input_format: Optional[str] = None, scene=None, select: Optional[Sequence[str]] = None,
          ignore: Sequence[str] = (), fail_on: Optional[str] = None, exclude: Sequence[str] = (),
          config: Optional[str] = None, isolated: bool = False, cache: bool = False,
@@ -208,6 +214,7 @@ def _not_source(name: str, kind: str) -> "Formatted":
                 "(matc import turns it into source)")])
 
 
+@in_run
 def fmt(source) -> Formatted:
     """``source`` (matc language text) in the one canonical layout: comments
     kept, the compiled graph unchanged, formatting twice changes nothing."""

@@ -64,13 +64,11 @@ def cli():
 
 
 def main(argv=None):
-    from matc import report
-    from matc.system import atomic
     from matc.system import streams
-    atomic.forget_inputs()      # each run's state starts empty, in-process runs too
-    report.forget_sources()
+    from matc.system.run_state import run_scope
     streams.setup()
-    rc = _run(argv)
+    with run_scope():           # the run's texts and inputs end with it, in-process runs too
+        rc = _run(argv)
     try:
         streams.flush_stdout()
     except BrokenPipeError:

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
 from matc.system.deep import run_deep
+from matc.system.run_state import in_run
 from matc.diagnostics import Diagnostic, Severity, dedupe, diag, has_errors
 from matc.system.inputs import Source, read_input
 from matc.ir.fragments import Material, Program
@@ -150,6 +151,7 @@ def shown_by_settings(diags, name: str, source: Optional[str], settings):
     return apply_settings(diags, name, settings)
 
 
+@in_run
 def compile_paths(paths: Sequence[str], *, optimise: bool = True, emit_ir: bool = False,
                   kind: Optional[str] = None, materials: Optional[Sequence[str]] = None,
                   scene=None, warnings_as_errors: bool = False,
@@ -265,6 +267,7 @@ def lint_paths(paths: Sequence, *, kind: Optional[str] = None, scene=None) -> li
     return lint_inputs(paths, kind=kind, scene=scene).diagnostics
 
 
+@in_run
 def lint_inputs(paths: Sequence, *, kind: Optional[str] = None, scene=None, overrides=None,
                 cache: bool = False) -> LintResult:
     """Every diagnostic for ``paths`` (a directory: the files below it, see

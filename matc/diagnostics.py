@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Optional
+from types import MappingProxyType
+from typing import Mapping, Optional
 
 from matc.ir.fragments import Span
 
@@ -235,8 +236,11 @@ def exit_status(diags, *, fail_on: Optional[Severity] = Severity.ERROR, findings
 class Outcome:
     """Mixed into every result of the library API (matc.api): its
     ``diagnostics``, whether they hold an error, and the exit status the
-    command ends with (exit_status's keywords: ``fail_on``, ``findings``)."""
+    command ends with (exit_status's keywords: ``fail_on``, ``findings``).
+    ``sources``: the texts the call read (path -> text), set by
+    matc.system.run_state.in_run, for matc.report's carets after the call."""
     diagnostics: list
+    sources: Mapping[str, str] = MappingProxyType({})
 
     @property
     def ok(self) -> bool:

@@ -7,14 +7,16 @@ control character.  Output is bounded whatever the input: a source line shows
 as an excerpt of at most ``MAX_EXCERPT_CHARS``, and at most
 ``MAX_DIAGNOSTICS_PER_CODE`` diagnostics of one code are shown per file, the
 rest counted in one note.  Source lines come only from texts a loader
-remembered (:func:`remember_source`); this module never reads a file."""
+remembered (:func:`remember_source`) in the run in progress
+(matc.system.run_state), or that a library result kept (``.sources``, passed
+to :func:`format_text`); this module never reads a file."""
 from __future__ import annotations
 
 import json
 import os
 from bisect import bisect_left
 from pathlib import Path
-from typing import Iterable, Optional
+from typing import Iterable, Mapping, Optional
 from urllib.parse import quote
 
 from matc import __version__
@@ -22,53 +24,47 @@ from matc.diagnostics import CODES, INPUT, READ, TROUBLE, Diagnostic, Note, Seve
 from matc.display import display, json_safe
 from matc.ir.fragments import Span
 from matc.limits import MAX_DIAGNOSTICS_PER_CODE, MAX_EXCERPT_CHARS, MAX_MESSAGE_CHARS, MAX_NOTES_SHOWN
-
-_SOURCES: dict[str, str] = {}
-_LINE_INDEX: dict[str, list[int]] = {}
-
-
-def forget_sources() -> None:
-    """Drop every remembered text: each run (of the CLI, or of the library in a
-    long-lived process) starts with none, so one run's file never shows in the
-    next run's excerpts and memory does not grow."""
-    _SOURCES.clear()
-    _LINE_INDEX.clear()
+from matc.system.run_state import RunState, current
 
 
 def remember_source(path: str, text: str) -> None:
-    """Keep the text of a file (or of stdin) so carets can be drawn under it.
-    Only text sources are remembered: a binary stream has no lines to show."""
-    _SOURCES[path] = text
-    _LINE_INDEX.pop(path, None)
+    """Keep the text of a file (or of stdin) for the rest of the run, so carets
+    can be drawn under it; outside a run, nothing is kept.  Only text sources
+    are remembered: a binary stream has no lines to show."""
+    state = current()
+    if state is not None:
+        state.sources[path] = text
+        state.line_index.pop(path, None)
 
 
 def source_of(path: str) -> Optional[str]:
-    """The remembered text of ``path``, or None."""
-    return _SOURCES.get(path)
+    """The text of ``path`` remembered in this run, or None."""
+    state = current()
+    return state.sources.get(path) if state is not None else None
 
 
 _BLOCK = 1 << 16
 
 
-def _newline_index(path: str, text: str) -> list[int]:
+def _newline_index(state: RunState, path: str, text: str) -> list[int]:
     """How many newlines come before each block of _BLOCK characters: a
     16 MiB source needs 256 counts, made at C speed, not a list of lines."""
-    index = _LINE_INDEX.get(path)
+    index = state.line_index.get(path)
     if index is None:
         index = [0]
         for a in range(0, len(text), _BLOCK):
             index.append(index[-1] + text.count("\n", a, a + _BLOCK))
-        _LINE_INDEX[path] = index
+        state.line_index[path] = index
     return index
 
 
-def _line_bounds(path: str, n: int) -> Optional[tuple[str, int, int]]:
+def _line_bounds(state: Optional[RunState], path: str, n: int) -> Optional[tuple[str, int, int]]:
     """(text, start, end) of line ``n`` of a remembered source, without its
     line end; never a copy of the line, which may be megabytes long."""
-    text = _SOURCES.get(path)
+    text = state.sources.get(path) if state is not None else None
     if text is None:
         return None
-    index = _newline_index(path, text)
+    index = _newline_index(state, path, text)
     if not 0 < n <= index[-1] + 1:
         return None
     before = n - 1                       # newlines before the line
@@ -109,9 +105,9 @@ def _window(src: str, col0: int, whole: bool) -> tuple[int, int]:
     return a, b
 
 
-def _caret(span: Span) -> list[str]:
+def _caret(state: Optional[RunState], span: Span) -> list[str]:
     """The excerpt of the span's line around the span, and a caret under it."""
-    bounds = _line_bounds(span.file, span.line)
+    bounds = _line_bounds(state, span.file, span.line)
     if bounds is None:
         return []
     text, start, end = bounds
@@ -175,7 +171,18 @@ def _notes(d: Diagnostic) -> list[Note]:
     return notes
 
 
-def format_text(diags: Iterable[Diagnostic], default_file: str = "matc", color: bool = False) -> str:
+def _texts(sources: Optional[Mapping[str, str]]) -> Optional[RunState]:
+    """Where carets find their lines: ``sources`` (a library result's
+    ``.sources``), else the run in progress."""
+    return current() if sources is None else RunState(sources=dict(sources))
+
+
+def format_text(diags: Iterable[Diagnostic], default_file: str = "matc", color: bool = False,
+                sources: Optional[Mapping[str, str]] = None) -> str:
+    """gcc-style lines, each with an excerpt and a caret where its file's text
+    is known (``sources``: path -> text, such as a library result's ``.sources``;
+    by default the texts the run in progress read)."""
+    state = _texts(sources)
     capped = _Capped(diags)
     out = []
     for d in capped.shown:
@@ -185,11 +192,11 @@ def format_text(diags: Iterable[Diagnostic], default_file: str = "matc", color: 
             lvl = f"\x1b[1;{c}m{lvl}\x1b[0m"
         out.append(f"{_where(d.span, default_file)}: {lvl}: {_message(d.message)} [{d.code}]")
         if d.span:
-            out += _caret(d.span)
+            out += _caret(state, d.span)
         for n in _notes(d):
             out.append(f"{_where(n.span, default_file)}: note: {_message(n.message)}")
             if n.span and n.span != d.span:
-                out += _caret(n.span)
+                out += _caret(state, n.span)
     for f, code, msg in capped.notes():
         out.append(f"{_file(f) if f is not None else default_file}: note: {msg} [{code}]")
     return "\n".join(out) + ("\n" if out else "")

@@ -100,13 +100,6 @@ def _text_stream(buf) -> io.TextIOWrapper:
     return io.TextIOWrapper(buf, encoding="utf-8", errors="surrogateescape", write_through=True)
 
 
-def forget_sources() -> None:
-    """Empty matc's cache of source texts (kept for carets), so that one run's
-    file cannot leak into the next run's excerpts and memory stays flat."""
-    from matc import report
-    report.forget_sources()
-
-
 def run_inprocess(argv, stdin: bytes = b"") -> Run:
     """``matc.cli.main(argv)`` with stdin/stdout/stderr as in-memory streams."""
     from matc.cli import main
@@ -127,7 +120,6 @@ def run_inprocess(argv, stdin: bytes = b"") -> Run:
             sys.stdout.flush()
             sys.stderr.flush()
         sys.stdin, sys.stdout, sys.stderr = saved
-        forget_sources()
     run.out, run.err = out.getvalue(), err.getvalue()
     run.out_written, run.err_written = out.written, err.written
     return run

@@ -466,3 +466,23 @@ async def test_findings_in_an_import_show_on_the_import(client, workdir):
     (e100,) = [d for d in got if d.code == "E100"]
     assert e100.message.startswith("in ") and "broken_lib.mat:2:1: unexpected" in e100.message
     assert e100.related_information[0].location.uri == uri(workdir / "broken_lib.mat")
+
+
+async def test_two_lint_requests_do_not_see_each_other_s_state(tmp_path):
+    """Each request of the language server's lint worker is a run of its own:
+    no text or input file of one stays behind for the next (the worker lives
+    as long as the editor)."""
+    from contextvars import Context
+
+    from matc.lsp.lint_worker import lint
+    from matc.report import source_of
+    from matc.system import run_state
+
+    def requests():
+        a = lint("material a { output color(front: nowhere) }\n", str(tmp_path / "a.mat"))
+        assert run_state.current() is None and source_of(str(tmp_path / "a.mat")) is None
+        b = lint("material b { output color(front: 1) }\n", str(tmp_path / "b.mat"))
+        assert run_state.current() is None and source_of(str(tmp_path / "a.mat")) is None
+        return a, b
+    a, b = Context().run(requests)
+    assert [d.code for d in a] == ["E104"] and b == []

@@ -278,3 +278,48 @@ def test_error_recovery_never_deep_copies_the_tree_built_so_far(monkeypatch):
     module, diags = parse(src, "many.mat")
     assert module is not None and len([d for d in diags if d.code == "E100"]) >= 200
     assert copies == []
+
+
+def test_a_deep_run_ending_does_not_lower_the_limit_under_another():
+    """The recursion limit is the interpreter's: two deep runs at once (the
+    language server's threads) share it, and the first to end used to put
+    back the limit it had found, the default, under the second, which then
+    failed half-way."""
+    import sys
+    import threading
+
+    from matc.system.deep import run_deep
+
+    short_running, long_running, short_done = threading.Event(), threading.Event(), threading.Event()
+
+    def depth(n):
+        return 0 if n == 0 else 1 + depth(n - 1)
+
+    def short():                                # begins first, ends while the long one runs
+        short_running.set()
+        assert long_running.wait(60)
+        return 1
+
+    def long():
+        long_running.set()
+        assert short_done.wait(60)
+        return depth(20_000)                    # past the default limit of 1000
+
+    got = []
+    default = sys.getrecursionlimit()
+    t = threading.Thread(target=lambda: (short_running.wait(60), got.append(run_deep(long))))
+    t.start()
+    assert run_deep(short) == 1
+    short_done.set()
+    t.join(120)
+    assert got == [20_000]
+    assert sys.getrecursionlimit() == default   # put back once the last run ended
+
+
+def test_deep_work_belongs_to_the_caller_s_run():
+    from matc.report import remember_source, source_of
+    from matc.system.deep import run_deep
+    from matc.system.run_state import run_scope
+    with run_scope():
+        run_deep(remember_source, "deep.mat", "text")
+        assert source_of("deep.mat") == "text"

@@ -578,3 +578,28 @@ def test_a_command_changes_its_outputs_and_nothing_else_not_even_through_a_plant
     if "new cache" in command:          # the cache was used, in its own directory
         from matc.project.cache import _FORMAT
         assert os.listdir(tmp_path / "cache" / _FORMAT)
+
+
+# --------------------------------------------------------------------------- one run's inputs, and no other's
+
+def test_a_file_one_run_read_may_be_the_next_run_s_output(tmp_path):
+    """The atomic-write guard's inputs are the run's (matc.system.run_state):
+    a library caller or the language server, which live on, do not
+    accumulate them (an earlier run's file may be deleted and its inode reused)."""
+    from contextvars import Context
+
+    from matc.diagnostics import MatcError
+    from matc.system.atomic import guard_outputs, note_input
+    from matc.system.run_state import run_scope
+    src = tmp_path / "a.mat"
+    src.write_text("material m { output color(front: 1) }\n")
+
+    def two_runs():
+        with run_scope():
+            note_input(str(src))                    # as the loader notes an imported file
+            with pytest.raises(MatcError, match="it is an input of this run"):
+                guard_outputs([str(src)], [])
+        guard_outputs([str(src)], [])               # the next run did not read it
+        note_input(str(src))                        # outside a run: nothing is kept
+        guard_outputs([str(src)], [])
+    Context().run(two_runs)

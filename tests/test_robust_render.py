@@ -18,10 +18,19 @@ from matc import limits, report
 
 from matc.ir import fragments as ir
 from matc.diagnostics import Note, diag
-from matc.report import FORMATS, format_github, format_text, remember_source
+from matc.report import FORMATS, format_github, format_text, remember_source, source_of
+from matc.system import run_state
+from matc.system.run_state import run_scope
 
 ROOT = Path(__file__).resolve().parent.parent
 FORMAT_NAMES = list(FORMATS)
+
+
+@pytest.fixture(autouse=True)
+def _a_run():
+    """Each test is one run: what it remembers ends with it (matc.system.run_state)."""
+    with run_scope():
+        yield
 
 
 def matc(*args, cwd=None, timeout=120):
@@ -300,7 +309,7 @@ def test_any_line_of_a_remembered_source_is_found(text, block):
         remember_source("lines.mat", text)
         lines = text.split("\n")
         for n in range(len(lines) + 2):
-            got = report._line_bounds("lines.mat", n)
+            got = report._line_bounds(run_state.current(), "lines.mat", n)
             if 0 < n <= len(lines):
                 want = lines[n - 1][:-1] if lines[n - 1].endswith("\r") else lines[n - 1]
                 assert got is not None and text[got[1]:got[2]] == want
@@ -314,9 +323,33 @@ def test_a_caret_on_the_last_of_millions_of_lines_does_not_split_the_file():
     import threading
     n = limits.MAX_TEXT_BYTES
     remember_source("many.mat", "\n" * (n - 1) + "nope")
-    out = []
-    t = threading.Thread(target=lambda: out.append(format_text([diag("E104", "m", ir.Span("many.mat", n, 1, n, 5))])),
-                         daemon=True)
+    out, texts = [], run_state.current().sources      # a new thread is outside the run: it is handed the texts
+    t = threading.Thread(target=lambda: out.append(format_text([diag("E104", "m", ir.Span("many.mat", n, 1, n, 5))],
+                                                               sources=texts)), daemon=True)
     t.start()
     t.join(60)                               # only catches a hang
     assert out and out[0].splitlines()[1:] == ["    nope", "    ^~~~"]
+
+
+# --------------------------------------------------------------------------- one run's texts, and no other's
+
+def _forgotten_between_runs():
+    """Run outside the test's run: two library calls, as a long-lived process makes them."""
+    import matc
+    from matc.system import run_state
+    assert run_state.current() is None
+    bad = matc.Source("material m { output color(front: nowhere) }\n", "one.mat")
+    first = matc.lint(bad)
+    second = matc.lint(matc.Source("material n { output color(front: elsewhere) }\n", "two.mat"))
+    return first, second
+
+
+def test_two_library_calls_do_not_see_each_other_s_texts():
+    from contextvars import Context
+    first, second = Context().run(_forgotten_between_runs)     # outside the fixture's run
+    assert set(first.sources) == {"one.mat"} and set(second.sources) == {"two.mat"}
+    assert source_of("one.mat") is None and source_of("two.mat") is None     # nothing stayed behind
+    text = format_text(first.diagnostics, sources=first.sources)
+    assert "    material m { output color(front: nowhere) }" in text and "^~~~~~~" in text
+    for other in (format_text(first.diagnostics, sources=second.sources), format_text(first.diagnostics)):
+        assert other == "one.mat:1:34: error: 'nowhere' is not defined in material 'm' [E104]\n"  # no excerpt

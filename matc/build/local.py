@@ -81,7 +81,7 @@ def make_target(target: Target, root: str) -> Made:
         res = api.bake_texture(in_root(root, target.source), out, settings=settings, material=target.material,
                                context=context, follow_links=False)     # a name made of the manifest's out
         inputs = target_inputs(target, root, known, res.imports, res.shipped_bitmaps)
-        return Made(target.out, res.exit_status(), format_text(res.diagnostics), inputs)
+        return Made(target.out, res.exit_status(), format_text(res.diagnostics, sources=res.sources), inputs)
     except Exception as e:          # a target that breaks fails alone (and says how)
         return Made(target.out, 2, f"matc build: {target.out}: {type(e).__name__}: {e}\n")
 

@@ -11,6 +11,7 @@ from matc.build.local import Made, run_local
 from matc.build.manifest import Target, in_root, read_manifest, resolve_materials
 from matc.build.record import Record
 from matc.diagnostics import MatcError, Outcome
+from matc.system.run_state import in_run
 
 SAVE_EVERY_S = 1.0      # the record is rewritten at most this often during a build (and at its end)
 
@@ -34,6 +35,7 @@ class Built(Outcome):
         return 1 if self.failed else 0
 
 
+@in_run
 def build(manifest_path: str, *, force: bool = False, dry_run: bool = False, jobs: Optional[int] = None,
           scheduler: Optional[str] = None, on_made: Optional[Callable[[Made], None]] = None,
           on_plan: Optional[Callable[[list], None]] = None, allow_output_dirs: tuple = (),
@@ -47,8 +49,6 @@ def build(manifest_path: str, *, force: bool = False, dry_run: bool = False, job
     record must lie inside the manifest's folder or ``allow_output_dirs``.
     ``worker_wait``: how long a distributed build waits with no worker
     (default WORKER_WAIT_S) before it gives up (E901)."""
-    from matc.system.atomic import forget_inputs
-    forget_inputs()     # a build is a run: files an earlier one read (their inodes reused since) are not its inputs
     got = Built()
     try:
         if scheduler is not None:       # a usage error before anything is read

@@ -44,15 +44,13 @@ from typing import Iterable, Optional
 from matc.diagnostics import MatcError, diag
 from matc.display import display_path
 from matc.limits import STALE_TEMP_SECONDS
+from matc.system.run_state import current, run_scope
 
 TEMP_MARK = ".matc-tmp-"
 #: Longest part of the target's name kept in a temporary file's name (NAME_MAX is 255).
 _NAME_KEPT = 100
 _SAFE_CHAR = re.compile(r"[^A-Za-z0-9._+-]")
 _TEMP_TAIL = re.compile(r"(\d+)-[0-9a-f]{8}(\.[A-Za-z0-9_+-]*)?")
-
-#: (st_dev, st_ino) of every file this run has read as an input.
-_inputs: set[tuple[int, int]] = set()
 
 
 class Interrupted(BaseException):
@@ -95,24 +93,24 @@ def _identity(path) -> Optional[tuple[int, int]]:
     return st.st_dev, st.st_ino
 
 
-def forget_inputs() -> None:
-    """Start a new run: no file is an input yet.  (A file of an earlier run in
-    the same process may have been deleted and its inode number reused.)"""
-    _inputs.clear()
-
-
 def note_input(path) -> None:
-    """Remember that this run reads ``path`` (it may then never be an output)."""
-    if path in (None, "-"):
+    """Remember that this run reads ``path`` (it may then never be an output).
+    The run's inputs end with it (matc.system.run_state): a file an earlier
+    run in the same process read may have been deleted and its inode number
+    reused since."""
+    state = current()
+    if path in (None, "-") or state is None:
         return
     ident = _identity(path)
     if ident is not None:
-        _inputs.add(ident)
+        state.inputs.add(ident)
 
 
 def _is_input(st: os.stat_result) -> bool:
     # Reading and writing the same character device (/dev/null, a terminal) loses nothing.
-    return not stat.S_ISCHR(st.st_mode) and (st.st_dev, st.st_ino) in _inputs
+    state = current()
+    return (state is not None and not stat.S_ISCHR(st.st_mode)
+            and (st.st_dev, st.st_ino) in state.inputs)
 
 
 def _resolved(path) -> str:
@@ -131,6 +129,11 @@ def guard_outputs(outputs: Iterable[Optional[str]], inputs: Iterable[Optional[st
     create), or the same file by identity (a hard link).  Every command that
     writes files passes all its outputs here at once: maps, packages, every
     material's."""
+    with run_scope():       # outside a run, this call is one: its inputs count
+        _guard(outputs, inputs)
+
+
+def _guard(outputs, inputs) -> None:
     named = set()
     for p in inputs:
         note_input(p)

@@ -1,10 +1,28 @@
 """Run deep recursive work (lowering a 10,000-term sum) on a thread with a large
 stack and a raised recursion limit, so depth is limited by matc's own
-MAX_DEPTH check and never by Python's default of 1000 frames."""
+MAX_DEPTH check and never by Python's default of 1000 frames.
+
+The recursion limit is one number for the whole interpreter, not a thread's.
+It is raised while deep work runs and put back when the last deep run ends,
+under one lock, by the thread that starts the work (never by the deep
+threads themselves, which used to save and restore it each on its own: one
+finishing lowered it under another still running, which then failed with a
+RecursionError half-way).  It is not raised once for good at start-up,
+because what recurses in C on the other threads' ordinary 8 MiB stacks is
+only safe at the default: json.loads of 100,000 nested brackets raises
+RecursionError at the default limit and kills the process with SIGSEGV at
+400,000 (measured, CPython 3.11), and the language server's framing and the
+lint cache count on the RecursionError.
+
+The work runs in a copy of the caller's context, so it belongs to the
+caller's run (matc.system.run_state).
+"""
 from __future__ import annotations
 
+import contextvars
 import sys
 import threading
+from contextlib import contextmanager
 
 STACK_BYTES = 512 * 1024 * 1024
 RECURSION_LIMIT = 400_000
@@ -13,33 +31,55 @@ RECURSION_LIMIT = 400_000
 #: eighth of the frames, still serves all but the deepest inputs.
 _STACKS = (STACK_BYTES, STACK_BYTES // 8)
 
+_LIMIT_LOCK = threading.Lock()
+_deep_runs = 0              # deep runs in progress, on any thread
+_default_limit = 0          # the limit before the first of them raised it
+
+
+@contextmanager
+def _raised_limit(limit: int):
+    """The interpreter's recursion limit at least ``limit`` while deep runs last."""
+    global _deep_runs, _default_limit
+    with _LIMIT_LOCK:
+        if _deep_runs == 0:
+            _default_limit = sys.getrecursionlimit()
+        _deep_runs += 1
+        if sys.getrecursionlimit() < limit:
+            sys.setrecursionlimit(limit)
+    try:
+        yield
+    finally:
+        with _LIMIT_LOCK:
+            _deep_runs -= 1
+            if _deep_runs == 0:
+                sys.setrecursionlimit(_default_limit)
+
 
 def run_deep(fn, *args, **kwargs):
+    context = contextvars.copy_context()
     for size in _STACKS:
-        started = _start(size, RECURSION_LIMIT * size // STACK_BYTES, fn, args, kwargs)
-        if started is not None:
-            thread, result, error = started
-            thread.join()
-            if error:
-                raise error[0]
-            return result[0]
+        limit = RECURSION_LIMIT * size // STACK_BYTES
+        with _raised_limit(limit):
+            started = _start(size, context, fn, args, kwargs)
+            if started is not None:
+                thread, result, error = started
+                thread.join()
+                if error:
+                    raise error[0]
+                return result[0]
     return fn(*args, **kwargs)        # no thread to be had: the caller's stack and limit
 
 
-def _start(size: int, limit: int, fn, args, kwargs):
-    """(thread, result, error) of ``fn`` started on a thread with a ``size``
-    stack, or None where that stack cannot be had."""
+def _start(size: int, context: contextvars.Context, fn, args, kwargs):
+    """(thread, result, error) of ``fn`` started in ``context`` on a thread
+    with a ``size`` stack, or None where that stack cannot be had."""
     result, error = [], []
 
     def target():
-        old = sys.getrecursionlimit()
-        sys.setrecursionlimit(max(old, limit))
         try:
-            result.append(fn(*args, **kwargs))
+            result.append(context.run(fn, *args, **kwargs))
         except BaseException as e:  # re-raised on the calling thread
             error.append(e)
-        finally:
-            sys.setrecursionlimit(old)
 
     old_size = threading.stack_size()
     try:
