@@ -3,7 +3,7 @@
 Prints:
 
 1. wall time of a 2048x2048 bake of a noise + ramp + light stdlib material
-   (stdlib_materials/marble.mat: three Perlin octaves, a smooth ramp, direct
+   (matc/data/stdlib_materials/marble.mat: three Perlin octaves, a smooth ramp, direct
    and ambient light), float32, 1 sample: evaluation alone, and the whole
    ``bake_to_file`` to a half EXR;
 2. the ratio to a naive per-point pure-Python evaluation of the same
@@ -36,7 +36,7 @@ from matc.runtime.context import BakeContext  # noqa: E402
 from matc.runtime.evaluate import evaluate, output_root, plane_points  # noqa: E402
 from matc.semantics.table import constant_value  # noqa: E402
 
-MATERIAL = ROOT / "stdlib_materials" / "marble.mat"
+MATERIAL = ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat"
 
 
 # --------------------------------------------------------------------------- the naive evaluator

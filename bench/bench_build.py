@@ -37,7 +37,7 @@ SHARED = 'import "common.mat"\nfn warm(x) = x * rgb(0.9, 0.6, 0.3)\n'
 
 def library(where: Path, n: int, size: str) -> Path:
     (where / "materials").mkdir(parents=True)
-    shutil.copy(ROOT / "stdlib_materials" / "common.mat", where / "materials" / "common.mat")
+    shutil.copy(ROOT / "matc" / "data" / "stdlib_materials" / "common.mat", where / "materials" / "common.mat")
     (where / "materials" / "shared.mat").write_text(SHARED)
     for i in range(n):
         (where / "materials" / f"m{i}.mat").write_text(MATERIAL.format(i=i, k=i + 2, j=(i % 3) + 1))

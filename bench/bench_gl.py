@@ -2,7 +2,7 @@
 llvmpipe on the CPU here, a GPU where there is one), in one run on one
 machine: a 2048 x 2048 bake of a noise + ramp + light material.
 
-    python bench/bench_gl.py [--size 2048] [--material stdlib_materials/marble.mat]
+    python bench/bench_gl.py [--size 2048] [--material matc/data/stdlib_materials/marble.mat]
 
 Prints, for the same material, context and pixels:
 
@@ -30,7 +30,7 @@ sys.path.insert(0, str(ROOT))
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--size", type=int, default=2048)
-    ap.add_argument("--material", default=str(ROOT / "stdlib_materials" / "marble.mat"))
+    ap.add_argument("--material", default=str(ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat"))
     args = ap.parse_args()
     # The compile time asked for is a first compile: no Mesa shader disk cache.
     os.environ.setdefault("MESA_SHADER_CACHE_DISABLE", "true")

@@ -49,7 +49,7 @@ material gen{i} {{
 }}
 '''
 
-# stdlib_materials/marble.mat in MaterialX: uv * 8 -> noise -> a two-colour
+# matc/data/stdlib_materials/marble.mat in MaterialX: uv * 8 -> noise -> a two-colour
 # ramp mixed to white by the noise -> surface colour; noise * 0.02 -> displacement.
 MARBLE_MTLX = '''<?xml version="1.0"?>
 <materialx version="1.39">
@@ -117,7 +117,7 @@ def mxvalidate() -> list[str] | None:
 
 def one_file(d: Path, env: dict, repeat: int) -> None:
     mat = d / "marble.mat"
-    shutil.copy(ROOT / "stdlib_materials" / "marble.mat", mat)
+    shutil.copy(ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat", mat)
     mtlx = d / "marble.mtlx"
     mtlx.write_text(MARBLE_MTLX)
     matc = [sys.executable, "-m", "matc", "lint", "--isolated"]

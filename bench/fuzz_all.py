@@ -94,7 +94,7 @@ class Seeds:
 
 
 def load_seeds() -> Seeds:
-    mat = _texts([(ROOT / "stdlib_materials", "*.mat"), (ROOT / "tests/golden/glsl", "*.mat"),
+    mat = _texts([(ROOT / "matc" / "data" / "stdlib_materials", "*.mat"), (ROOT / "tests/golden/glsl", "*.mat"),
                   (ROOT / "tests/golden/import", "*.mat")]) or [rs.GOOD_MAT]
     docs = [json.loads(t) for t in _texts([(ROOT / "tests/golden/json", "*.json")])]
     shared = next((d for d in (ROOT.parent / "shared/vml", ROOT.parents[1] / "shared/vml") if d.is_dir()), None)

@@ -2,7 +2,7 @@
 
     python bench/make_gallery.py [--out docs/gallery] [--size 384] [--samples 9] [--no-readme]
 
-One PNG per material of every file in stdlib_materials/, named after it, and
+One PNG per material of every file in matc/data/stdlib_materials/, named after it, and
 a GIF for each animated one (matc-preview(1), THE GALLERY, says which
 environment, bitmaps and times the previews use), and marble's texture set
 (albedo, normal, height, color: matc-bake(1), TEXTURE SETS) in ``set/``,
@@ -26,7 +26,7 @@ from matc.diagnostics import MatcError  # noqa: E402
 from matc.runtime.preview import render_gallery  # noqa: E402
 from matc.report import format_text  # noqa: E402
 
-STDLIB = ROOT / "stdlib_materials"
+STDLIB = ROOT / "matc" / "data" / "stdlib_materials"
 README = ROOT / "README.md"
 START, END = "<!-- gallery: made by bench/make_gallery.py -->", "<!-- gallery end -->"
 COLUMNS = 3
@@ -74,7 +74,7 @@ def rewrite_readme(block: str) -> bool:
     return True
 
 
-SET_MATERIAL = ROOT / "stdlib_materials" / "marble.mat"
+SET_MATERIAL = ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat"
 SET_MAPS = ("albedo", "normal", "height", "color")
 #: The set is lit from the upper left, warm, over a cool sky, so that its
 #: color map shows what albedo leaves out.

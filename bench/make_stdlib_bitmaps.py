@@ -1,6 +1,6 @@
-"""Make the bitmaps the stdlib materials ship with, stdlib_materials/bitmaps/.
+"""Make the bitmaps the stdlib materials ship with, matc/data/stdlib_materials/bitmaps/.
 
-    python bench/make_stdlib_bitmaps.py [--out stdlib_materials/bitmaps]
+    python bench/make_stdlib_bitmaps.py [--out matc/data/stdlib_materials/bitmaps]
 
 A texture's bitmap node N that no scene or --bitmap binds is read from
 bitmaps/N.png beside the material (matc.runtime.default_bitmaps); these are
@@ -21,7 +21,7 @@ sys.path.insert(0, str(ROOT))
 
 from matc.runtime.preview import write_image  # noqa: E402
 
-OUT = ROOT / "stdlib_materials" / "bitmaps"
+OUT = ROOT / "matc" / "data" / "stdlib_materials" / "bitmaps"
 
 
 def board() -> np.ndarray:

@@ -3,7 +3,7 @@ error it measured (numbers only; nothing here is a test).
 
     python bench/samples_report.py [--size 1024] [--format png|png16|exr]
 
-Bakes nothing to disk: for each material of stdlib_materials/ (with the
+Bakes nothing to disk: for each material of matc/data/stdlib_materials/ (with the
 bitmaps they ship bound where one is read) it runs the choice that a bake of
 --size to a --format file makes, and prints the samples, the largest error in
 output steps, whether the target (below 0.5) was met, the counts tried, and
@@ -33,7 +33,7 @@ def main() -> None:
     kind, bits = ("png", 16) if args.format == "png16" else (args.format, None)
     print(f"--samples auto at {args.size}x{args.size}, {args.format}")
     print(f"{'material':16} {'samples':>7} {'error (steps)':>13} {'met':>4} {'seconds':>8}  tried")
-    for path in sorted((ROOT / "stdlib_materials").glob("*.mat")):
+    for path in sorted((ROOT / "matc" / "data" / "stdlib_materials").glob("*.mat")):
         prog = compile_paths([str(path)]).program
         for mat in (prog.materials if prog else ()):
             ctx = BakeContext(bitmaps=source_bitmaps(str(path), None, [mat]))

@@ -23,7 +23,7 @@ from matc import api  # noqa: E402
 from matc.runtime.bake import BakeSettings  # noqa: E402
 from matc.runtime.seam import seam  # noqa: E402
 
-STDLIB = ROOT / "stdlib_materials"
+STDLIB = ROOT / "matc" / "data" / "stdlib_materials"
 
 
 def _bake(path: Path, label: str, size: int, tileable: bool):

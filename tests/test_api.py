@@ -16,7 +16,7 @@ from matc.diagnostics import CODES, INPUT, READ, TROUBLE, Severity, diag, exit_s
 from matc.ir.fragments import Span
 
 ROOT = Path(__file__).resolve().parent.parent
-MARBLE = ROOT / "stdlib_materials" / "marble.mat"
+MARBLE = ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat"
 COMMANDS = ROOT / "matc" / "commands"
 RED = "material red { output color(front: rgb(1, 0, 0)) }\n"
 TWO = RED + "material blue { output color(front: rgb(0, 0, 1)) }\n"

@@ -227,7 +227,7 @@ def test_cli_context_options(files):
     assert px.shape == (1, 1, 3) and px[0, 0].tolist() == [1.75, 1.5, 1.5]
 
 
-STDLIB = sorted(p for p in (Path(__file__).resolve().parent.parent / "stdlib_materials").glob("*.mat")
+STDLIB = sorted(p for p in (Path(__file__).resolve().parent.parent / "matc" / "data" / "stdlib_materials").glob("*.mat")
                 if p.name != "common.mat")
 
 

@@ -16,7 +16,7 @@ from matc.runtime.context import BakeContext
 from matc.diagnostics import MatcError
 
 ROOT = Path(__file__).resolve().parent.parent
-STDLIB = ROOT / "stdlib_materials"
+STDLIB = ROOT / "matc" / "data" / "stdlib_materials"
 
 WAVY = 'material wavy { output color(front: noise(perlin, geometry("map_u", "map_v", "") * 9)) }'
 ALT = ('material alt { output color(front: alternative(noise(perlin, geometry("map_u", "map_v", "") * 5), '

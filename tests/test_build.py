@@ -15,7 +15,7 @@ import pytest
 from cli_support import ROOT, matc
 from matc.build.plan import build
 
-STD = ROOT / "stdlib_materials"
+STD = ROOT / "matc" / "data" / "stdlib_materials"
 
 MANIFEST = """\
 [build]

@@ -91,8 +91,8 @@ def test_a_distributed_build_is_byte_identical_to_a_local_one(tmp_path, cluster)
     names = [f"m{i}" for i in range(4)]
     local = _library(tmp_path / "local", names)
     remote = _library(tmp_path / "remote", names)
-    shutil.copy(ROOT / "stdlib_materials" / "common.mat", local / "materials" / "common.mat")
-    shutil.copy(ROOT / "stdlib_materials" / "common.mat", remote / "materials" / "common.mat")
+    shutil.copy(ROOT / "matc" / "data" / "stdlib_materials" / "common.mat", local / "materials" / "common.mat")
+    shutil.copy(ROOT / "matc" / "data" / "stdlib_materials" / "common.mat", remote / "materials" / "common.mat")
     assert build(str(local / "matc.toml"), jobs=2).exit_status() == 0
     res = build(str(remote / "matc.toml"), scheduler=cluster.address)
     assert res.exit_status() == 0, [m.report for m in res.made]
@@ -106,7 +106,7 @@ def test_killing_a_worker_mid_build_loses_nothing(tmp_path, cluster):
     lib = _library(tmp_path, names)
     ref = _library(tmp_path / "ref", names)
     for d in (lib, ref):
-        shutil.copy(ROOT / "stdlib_materials" / "common.mat", d / "materials" / "common.mat")
+        shutil.copy(ROOT / "matc" / "data" / "stdlib_materials" / "common.mat", d / "materials" / "common.mat")
     assert build(str(ref / "matc.toml"), jobs=2).exit_status() == 0
     killed = []
 
@@ -125,7 +125,7 @@ def test_killing_a_worker_mid_build_loses_nothing(tmp_path, cluster):
 @pytest.mark.slow
 def test_a_band_that_raises_on_a_worker_fails_its_target_only(tmp_path, cluster):
     lib = _library(tmp_path, ["fine", "explode", "also_fine"])
-    shutil.copy(ROOT / "stdlib_materials" / "common.mat", lib / "materials" / "common.mat")
+    shutil.copy(ROOT / "matc" / "data" / "stdlib_materials" / "common.mat", lib / "materials" / "common.mat")
     res = build(str(lib / "matc.toml"), scheduler=cluster.address)
     assert res.exit_status() == 1
     assert sorted(m.out for m in res.failed) == ["out/explode_color_160x96.exr", "out/explode_color_160x96.png"]
@@ -139,7 +139,7 @@ def test_a_band_that_raises_on_a_worker_fails_its_target_only(tmp_path, cluster)
 @pytest.mark.slow
 def test_an_unreachable_scheduler_is_a_clear_error(tmp_path):
     lib = _library(tmp_path, ["a"])
-    shutil.copy(ROOT / "stdlib_materials" / "common.mat", lib / "materials" / "common.mat")
+    shutil.copy(ROOT / "matc" / "data" / "stdlib_materials" / "common.mat", lib / "materials" / "common.mat")
     res = build(str(lib / "matc.toml"), scheduler="tcp://127.0.0.1:9")
     assert res.exit_status() == 2
     assert [d.code for d in res.diagnostics] == ["E901"] and "cannot reach" in res.diagnostics[0].message
@@ -172,7 +172,7 @@ def test_no_worker_at_the_start_says_it_waits_and_gives_up(tmp_path):
     cluster = Cluster(tmp_path, workers=0)
     try:
         lib = _library(tmp_path, ["a"])
-        shutil.copy(ROOT / "stdlib_materials" / "common.mat", lib / "materials" / "common.mat")
+        shutil.copy(ROOT / "matc" / "data" / "stdlib_materials" / "common.mat", lib / "materials" / "common.mat")
         start = time.monotonic()
         r = matc("build", "--scheduler", cluster.address, "--worker-wait", "2", cwd=lib)
         err = r.stderr.decode()
@@ -187,7 +187,7 @@ def test_no_worker_at_the_start_says_it_waits_and_gives_up(tmp_path):
 @pytest.mark.slow
 def test_every_worker_killed_mid_build_gives_up_with_the_record_saved(tmp_path, cluster, capfd):
     lib = _library(tmp_path, [f"w{i}" for i in range(6)])
-    shutil.copy(ROOT / "stdlib_materials" / "common.mat", lib / "materials" / "common.mat")
+    shutil.copy(ROOT / "matc" / "data" / "stdlib_materials" / "common.mat", lib / "materials" / "common.mat")
     notes = []
 
     def on_made(made):

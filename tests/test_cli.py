@@ -23,7 +23,7 @@ from cli_support import matc
 from matc.diagnostics import CODES
 
 ROOT = Path(__file__).resolve().parent.parent
-STDLIB = ROOT / "stdlib_materials"
+STDLIB = ROOT / "matc" / "data" / "stdlib_materials"
 GRAY = STDLIB / "plain_gray.mat"
 MARBLE = STDLIB / "marble.mat"
 
@@ -546,7 +546,7 @@ def test_lint_one_file_wall_time(capsys):
         print(f"\n[matc lint {MARBLE.name}: {wall * 1000:.0f} ms wall, process start included]")
 
 
-TOON = ROOT / "stdlib_materials" / "toon.mat"
+TOON = ROOT / "matc" / "data" / "stdlib_materials" / "toon.mat"
 
 
 @pytest.mark.parametrize("args", [["lint", "--no-cache", TOON], ["compile", TOON], ["compile", "-t", "json", TOON],

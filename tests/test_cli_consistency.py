@@ -18,7 +18,7 @@ from matc.cli import cli
 from matc.commands.options import Renamed, rewrite_renamed
 
 ROOT = Path(__file__).resolve().parent.parent
-MARBLE = ROOT / "stdlib_materials" / "marble.mat"
+MARBLE = ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat"
 RED = "material red { output color(front: rgb(1, 0, 0)) output displacement(front: 0.5) }\n"
 
 

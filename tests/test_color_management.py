@@ -31,7 +31,7 @@ from matc.runtime.preview import srgb_bytes
 from matc.srgb import hex_levels, hex_to_linear, srgb_decode, srgb_decode_array, srgb_encode
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-MARBLE = os.path.join(ROOT, "stdlib_materials", "marble.mat")
+MARBLE = os.path.join(ROOT, "matc", "data", "stdlib_materials", "marble.mat")
 
 
 def colour_of(text: str, side: str = "front") -> tuple:
@@ -320,7 +320,7 @@ def test_lod_fallback_looks_like_its_texture_from_afar(tmp_path):
     from matc.compiler import compile_paths
     from matc.runtime.context import BakeContext
     from matc.runtime.render import source_bitmaps
-    lod = os.path.join(ROOT, "stdlib_materials", "lod.mat")
+    lod = os.path.join(ROOT, "matc", "data", "stdlib_materials", "lod.mat")
     (m,) = compile_paths([lod]).program.materials
     bitmaps = source_bitmaps(lod, None, [m])
     means = {}

@@ -279,7 +279,7 @@ def test_imported_texture_bakes_with_its_bitmap(tmp_path):
 
 
 def test_import_bytes_and_json_give_the_compiled_graph(tmp_path):
-    src = ROOT / "stdlib_materials" / "marble.mat"
+    src = ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat"
     if not src.exists():
         pytest.skip("stdlib not present")
     compiled = load_source(src.read_text(), str(src)).materials

@@ -28,8 +28,8 @@ from matc.compiler import compile_paths
 from matc.diagnostics import MatcError
 
 ROOT = Path(__file__).resolve().parent.parent
-STDLIB = sorted((ROOT / "stdlib_materials").glob("*.mat"))
-MARBLE = ROOT / "stdlib_materials" / "marble.mat"
+STDLIB = sorted((ROOT / "matc" / "data" / "stdlib_materials").glob("*.mat"))
+MARBLE = ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat"
 
 
 def material(path=MARBLE):

@@ -110,7 +110,7 @@ def test_bands_on_several_threads_are_the_bands_on_one():
     from matc.runtime.bake import BakeSettings, bake_bands
     from matc.compiler import compile_paths
     from pathlib import Path
-    (m,) = compile_paths([str(Path(__file__).resolve().parent.parent / "stdlib_materials" / "marble.mat")]) \
+    (m,) = compile_paths([str(Path(__file__).resolve().parent.parent / "matc" / "data" / "stdlib_materials" / "marble.mat")]) \
         .program.materials
     s = BakeSettings(width=64, height=40)
     one = [(y0, y1, px) for y0, y1, px in bake_bands(m, s, band_points=64 * 3, threads=1)]

@@ -17,7 +17,7 @@ from matc.frontend.loader import load_source
 from matc.frontend.parser import _parser
 
 ROOT = Path(__file__).resolve().parents[1]
-PROGRAMS = sorted((ROOT / "stdlib_materials").glob("*.mat")) + sorted((ROOT / "tests" / "golden").rglob("*.mat"))
+PROGRAMS = sorted((ROOT / "matc" / "data" / "stdlib_materials").glob("*.mat")) + sorted((ROOT / "tests" / "golden").rglob("*.mat"))
 
 
 def graph_keys(text: str, path: str) -> list:

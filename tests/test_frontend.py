@@ -88,7 +88,7 @@ def test_the_packaged_lalr_table_is_the_grammars():
     import lark
     table = json.loads(parser_table.TABLE_PATH.read_text(encoding="utf-8"))
     text = P.grammar_path().read_text(encoding="utf-8")
-    assert table["grammar"] == text, "grammar/matc.lark changed: run python -m matc.frontend.parser_table"
+    assert table["grammar"] == text, "matc/data/grammar/matc.lark changed: run python -m matc.frontend.parser_table"
     assert '"frontend/lalr_table.json"' in (ROOT / "pyproject.toml").read_text()     # installed with matc
     if table["lark"] != lark.__version__:
         pytest.skip(f"the table is Lark {table['lark']}'s, this is Lark {lark.__version__}: matc analyses the "
@@ -106,7 +106,7 @@ def test_the_table_parses_as_the_grammar_analysed_afresh(monkeypatch):
     monkeypatch.setattr(P, "_PARSER", None)
     analysed = P._parser()
     assert analysed.source_path != "<deserialized>"
-    sources = [p.read_text(encoding="utf-8") for p in sorted((ROOT / "stdlib_materials").glob("*.mat"))]
+    sources = [p.read_text(encoding="utf-8") for p in sorted((ROOT / "matc" / "data" / "stdlib_materials").glob("*.mat"))]
     sources += [p.read_text(encoding="utf-8") for p in sorted((ROOT / "tests" / "corpus" / "multi").glob("*.mat"))]
     sources += ["material m { output color(rgb(1, 2) x = ( }", "fn f(a, = a\nmaterial { [1, 2 }", "import 3"]
     for src in sources:

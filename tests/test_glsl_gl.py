@@ -27,7 +27,7 @@ from matc.runtime.evaluate import evaluate, plane_points
 from matc.ir.fragments import FragmentType, Geometry, Material, Program, Texture
 
 ROOT = Path(__file__).resolve().parent.parent
-STDLIB = sorted(p for p in (ROOT / "stdlib_materials").glob("*.mat") if p.name != "common.mat")
+STDLIB = sorted(p for p in (ROOT / "matc" / "data" / "stdlib_materials").glob("*.mat") if p.name != "common.mat")
 TOL = 1e-5
 
 
@@ -437,7 +437,7 @@ def test_cli_bake_engine_gl(tmp_path):
     out = {}
     for engine in ("numpy", "gl"):
         path = tmp_path / f"{engine}.exr"
-        r = subprocess.run([sys.executable, "-m", "matc", "bake", str(ROOT / "stdlib_materials" / "wood.mat"),
+        r = subprocess.run([sys.executable, "-m", "matc", "bake", str(ROOT / "matc" / "data" / "stdlib_materials" / "wood.mat"),
                             "--size", "48x32", "--engine", engine, "--pixel-type", "float", "-o", str(path),
                             "--quiet"], capture_output=True, text=True)
         assert r.returncode == 0, r.stderr
@@ -468,7 +468,7 @@ def _vertex_shader(version: str, inputs) -> str:
 def test_fragment_form_draws_the_evaluator_values(name, version):
     require_gl()
     from matc.runtime.gl_engine import _records, gl_context
-    program = _stdlib(ROOT / "stdlib_materials" / f"{name}.mat")
+    program = _stdlib(ROOT / "matc" / "data" / "stdlib_materials" / f"{name}.mat")
     (m,) = program.materials
     ctx = BakeContext()
     res = emit_glsl(program, version=version, form="fragment", context=ctx)

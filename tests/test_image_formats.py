@@ -17,7 +17,7 @@ from matc.runtime.bake import BakeSettings, bake_array, bake_to_file
 from matc.runtime.image_files import choose_encoding, file_kind
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-MARBLE = os.path.join(ROOT, "stdlib_materials", "marble.mat")
+MARBLE = os.path.join(ROOT, "matc", "data", "stdlib_materials", "marble.mat")
 
 
 def marble():

@@ -73,7 +73,7 @@ def test_overlapping_edits_keep_the_first():
 
 
 def test_the_stdlib_needs_no_fix():
-    for p in sorted((ROOT / "stdlib_materials").glob("*.mat")):
+    for p in sorted((ROOT / "matc" / "data" / "stdlib_materials").glob("*.mat")):
         text = p.read_text(encoding="utf-8")
         assert fix_source(text, str(p), lint_of(str(p)))[0] == text, p.name
 

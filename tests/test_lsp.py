@@ -275,7 +275,7 @@ async def test_definition_and_references(client, workdir):
 
 
 async def test_definition_into_the_stdlib(client, workdir):
-    std = sorted((ROOT / "stdlib_materials").glob("*.mat"))
+    std = sorted((ROOT / "matc" / "data" / "stdlib_materials").glob("*.mat"))
     fn_file, fn = next((p, line.split()[1].split("(")[0]) for p in std for line in p.read_text().split("\n")
                        if line.startswith("fn "))
     path = workdir / "std.mat"

@@ -224,7 +224,7 @@ def test_limits_match_the_code():
 
 
 def test_stdlib_functions_listed_are_the_ones_common_mat_defines():
-    common = (ROOT / "stdlib_materials" / "common.mat").read_text(encoding="utf-8")
+    common = (ROOT / "matc" / "data" / "stdlib_materials" / "common.mat").read_text(encoding="utf-8")
     defined = set(re.findall(r"^fn (\w+)\(", common, re.M))
     m = re.search(r"\(functions: ([^)]*)\)", LANG.replace("\n", " "))
     assert m, "the IMPORTS section lists common.mat's functions"

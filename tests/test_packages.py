@@ -24,7 +24,7 @@ from matc.runtime.texture_set import TextureSet, WrittenMap
 ROOT = Path(__file__).resolve().parent.parent
 VALIDATE_JS = ROOT / "tests" / "packages_support" / "gltf_validate.js"
 NODE_MODULES = ROOT / ".ci" / "node_modules"
-MARBLE = str(ROOT / "stdlib_materials" / "marble.mat")
+MARBLE = str(ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat")
 UV_MATERIAL = 'material uvs { output color(front: geometry("map_u", "map_v", "")) }\n'
 
 

@@ -14,7 +14,7 @@ from cli_support import matc
 from test_packages import _clean, _validated, _validator_report
 
 ROOT = Path(__file__).resolve().parent.parent
-STDLIB = ROOT / "stdlib_materials"
+STDLIB = ROOT / "matc" / "data" / "stdlib_materials"
 MARBLE = str(STDLIB / "marble.mat")
 TWO = f'''import "{STDLIB.as_posix()}/common.mat"
 material flat {{ output color(front: lit(rgb(0.2, 0.4, 0.6))) }}

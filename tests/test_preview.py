@@ -13,7 +13,7 @@ from matc.runtime.context import BakeContext, Environment, LightSource
 from matc.diagnostics import MatcError
 
 ROOT = Path(__file__).resolve().parent.parent
-STDLIB = ROOT / "stdlib_materials"
+STDLIB = ROOT / "matc" / "data" / "stdlib_materials"
 
 FLAT = BakeContext(lights=(), environment=Environment("uniform", color=(1.0, 1.0, 1.0)))
 

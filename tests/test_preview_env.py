@@ -23,7 +23,7 @@ from matc.runtime.evaluate import evaluate, load_image
 from matc.runtime.tonemap import DisplayTransform
 
 ROOT = Path(__file__).resolve().parent.parent
-STDLIB = ROOT / "stdlib_materials"
+STDLIB = ROOT / "matc" / "data" / "stdlib_materials"
 F64 = np.float64
 
 

@@ -15,7 +15,7 @@ from matc.diagnostics import MatcError
 from matc.runtime import preview as pv
 
 ROOT = Path(__file__).resolve().parent.parent
-STDLIB = ROOT / "stdlib_materials"
+STDLIB = ROOT / "matc" / "data" / "stdlib_materials"
 GALLERY = ROOT / "docs" / "gallery"
 PULSE = STDLIB / "animated_pulse.mat"
 

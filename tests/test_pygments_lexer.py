@@ -19,7 +19,7 @@ def tokens(text: str):
 
 
 def test_stdlib_lexes_cleanly_and_round_trips():
-    for p in sorted((ROOT / "stdlib_materials").glob("*.mat")):
+    for p in sorted((ROOT / "matc" / "data" / "stdlib_materials").glob("*.mat")):
         text = p.read_text(encoding="utf-8")
         got = list(MatcLexer().get_tokens(text))
         assert "".join(v for _, v in got) == text, p.name

@@ -25,7 +25,7 @@ def test_ci_runs_the_second_command_as_written():
     assert COMMANDS[1].endswith("&& bash .ci/test && . .venv/bin/activate && python -m pytest -p no:cacheprovider -n auto --dist worksteal")
     test = (ROOT / ".ci" / "test").read_text()
     for step in ("python3 -m venv", "pip install", "-e '.[test,", "npm install --prefix .ci",
-                 "@microsoft/sarif-multitool@", "ruff check", "matc fmt --check stdlib_materials"):
+                 "@microsoft/sarif-multitool@", "ruff check", "matc fmt --check matc/data/stdlib_materials"):
         assert step in test, step
 
 
@@ -35,7 +35,7 @@ def test_the_first_command_uses_a_virtual_environment():
     and installs into it."""
     first = COMMANDS[0]
     order = ["apt-get update", "apt-get install -y python3-venv", "python3 -m venv .venv", ". .venv/bin/activate",
-             "pip install -e .", "matc compile stdlib_materials/marble.mat"]
+             "pip install -e .", "matc compile matc/data/stdlib_materials/marble.mat"]
     positions = [first.index(step) for step in order]
     assert positions == sorted(positions), first
     assert "--break-system-packages" not in first and "sudo pip" not in first

@@ -342,7 +342,7 @@ BIG_BAKE = ["bake", "m.mat", "-o", "out.exr", "--size", "2048", "--samples", "16
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 @pytest.mark.slow
 def test_a_bake_interrupted_while_writing_leaves_no_temporary_file(sig, tmp_path):
-    (tmp_path / "m.mat").write_text((ROOT / "stdlib_materials" / "marble.mat").read_text())
+    (tmp_path / "m.mat").write_text((ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat").read_text())
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     env.pop("MATC_DEBUG", None)
     p = subprocess.Popen([sys.executable, "-m", "matc", *BIG_BAKE], cwd=tmp_path, env=env,

@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-MARBLE = ROOT / "stdlib_materials" / "marble.mat"
+MARBLE = ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat"
 RED = "material red { output color(front: rgb(1, 0, 0)) }\n"
 UGLY = "material   red {output color(front: rgb(1,0,0))}\n"       # fmt would change it
 POSIX = pytest.mark.skipif(os.name != "posix", reason="POSIX file kinds")

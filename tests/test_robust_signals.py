@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-MARBLE = ROOT / "stdlib_materials" / "marble.mat"
+MARBLE = ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat"
 POSIX = pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
 TEMP = re.compile(r"^\.out\.exr\.matc-tmp-(\d+)-[0-9a-f]{8}\.exr$")
 HANG = 180      # seconds: only a hang takes this long

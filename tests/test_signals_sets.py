@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-MARBLE = ROOT / "stdlib_materials" / "marble.mat"
+MARBLE = ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat"
 HANG = 180      # seconds: only a hang takes this long
 
 

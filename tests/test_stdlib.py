@@ -15,7 +15,7 @@ from matc.compiler import compile_paths, emit, lint_paths
 from matc.frontend.loader import stdlib_dirs
 
 ROOT = Path(__file__).resolve().parent.parent
-STDLIB = ROOT / "stdlib_materials"
+STDLIB = ROOT / "matc" / "data" / "stdlib_materials"
 FILES = sorted(STDLIB.glob("*.mat"))
 MATERIAL_FILES = [p for p in FILES if p.name != "common.mat"]
 
@@ -260,3 +260,50 @@ def test_stdlib_materials_compile_when_copied_elsewhere(path, tmp_path):
     copy = tmp_path / path.name
     copy.write_text(path.read_text(encoding="utf-8"), encoding="utf-8")
     assert emit(_compiled(copy), "bytes") == emit(_compiled(path), "bytes")
+
+
+# --------------------------------------------------------------------------- package data
+
+def _package_data() -> list[str]:
+    """Every file under matc/data, relative to matc/."""
+    pkg = ROOT / "matc"
+    return sorted(p.relative_to(pkg).as_posix() for p in (pkg / "data").rglob("*")
+                  if p.is_file() and "__pycache__" not in p.parts)
+
+
+def test_the_package_data_is_real_files_and_every_one_is_shipped():
+    # A symbolic link in package data breaks in an sdist and on Windows: the
+    # grammar and the stdlib live in matc/data/ themselves, their one copy.
+    import fnmatch
+    tomllib = pytest.importorskip("tomllib")
+    links = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "matc").rglob("*") if p.is_symlink())
+    assert links == []
+    data = _package_data()
+    assert {"data/grammar/matc.lark", "data/stdlib_materials/marble.mat", "data/stdlib_materials/bitmaps/7.png"} \
+        <= set(data)
+    globs = tomllib.loads((ROOT / "pyproject.toml").read_text("utf-8"))["tool"]["setuptools"]["package-data"]["matc"]
+    assert [d for d in data if not any(fnmatch.fnmatchcase(d, g) for g in globs)] == []
+    assert stdlib_dirs()[-1] == STDLIB
+
+
+@pytest.mark.slow
+def test_an_sdist_holds_the_grammar_and_the_stdlib(tmp_path):
+    """Built from a copy of the tree (building writes an egg-info beside pyproject.toml)."""
+    import shutil
+    import subprocess
+    import sys
+    import tarfile
+    src = tmp_path / "src"
+    src.mkdir()
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, src / name)
+    shutil.copytree(ROOT / "matc", src / "matc", ignore=shutil.ignore_patterns("__pycache__"))
+    r = subprocess.run([sys.executable, "-c", "import sys; from setuptools import build_meta; "
+                        "print(build_meta.build_sdist(sys.argv[1]))", str(tmp_path)],
+                       cwd=src, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    with tarfile.open(tmp_path / r.stdout.split()[-1]) as sdist:
+        members = sdist.getmembers()
+    assert [m.name for m in members if m.issym() or m.islnk()] == []
+    shipped = {m.name.split("/", 1)[1] for m in members if m.isfile()}
+    assert {f"matc/{d}" for d in _package_data()} <= shipped

@@ -21,7 +21,7 @@ from matc.runtime.default_bitmaps import bitmap_nodes, default_bitmaps
 from matc.runtime.seam import seam
 
 ROOT = Path(__file__).resolve().parent.parent
-STDLIB = ROOT / "stdlib_materials"
+STDLIB = ROOT / "matc" / "data" / "stdlib_materials"
 MATERIALS = sorted(p for p in STDLIB.glob("*.mat") if p.name != "common.mat")
 #: constant over the head-on bake plane: their variation is in view, normal or light
 FLAT_ON_THE_PLANE = {"fog", "glass", "plain_gray", "rim", "toon"}

@@ -126,7 +126,7 @@ def test_every_builtin_and_enum_word_has_its_scope():
 
 
 def test_every_stdlib_file_tokenises_with_known_scopes():
-    files = sorted((ROOT / "stdlib_materials").glob("*.mat"))
+    files = sorted((ROOT / "matc" / "data" / "stdlib_materials").glob("*.mat"))
     assert files
     got = tokenise({p.name: p.read_text(encoding="utf-8") for p in files})
     for name, lines in got.items():

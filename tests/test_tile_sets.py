@@ -9,8 +9,8 @@ import OpenImageIO as oiio
 from cli_support import ROOT, matc
 from matc.runtime.seam import seam
 
-TERRAIN = ROOT / "stdlib_materials" / "terrain.mat"
-WOOD = ROOT / "stdlib_materials" / "wood.mat"
+TERRAIN = ROOT / "matc" / "data" / "stdlib_materials" / "terrain.mat"
+WOOD = ROOT / "matc" / "data" / "stdlib_materials" / "wood.mat"
 
 
 def _read(path):

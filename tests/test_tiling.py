@@ -23,7 +23,7 @@ from matc.semantics.noise import UNTILED, Tiling, in_range
 from matc.system.inputs import Source
 
 ROOT = Path(__file__).resolve().parent.parent
-STDLIB = ROOT / "stdlib_materials"
+STDLIB = ROOT / "matc" / "data" / "stdlib_materials"
 SIZE = 128
 
 

@@ -16,7 +16,7 @@ from matc.runtime.context import BakeContext
 from matc.runtime.evaluate import evaluate
 from matc.semantics.noise import Tiling
 
-STDLIB = Path(__file__).resolve().parent.parent / "stdlib_materials"
+STDLIB = Path(__file__).resolve().parent.parent / "matc" / "data" / "stdlib_materials"
 pytestmark = pytest.mark.gl
 
 

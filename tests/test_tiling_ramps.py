@@ -16,7 +16,7 @@ from matc.passes.tiling import Affine, analyse_tiling
 from matc.runtime.context import BakeContext
 from matc.runtime.evaluate import evaluate, output_root
 
-STDLIB = Path(__file__).resolve().parent.parent / "stdlib_materials"
+STDLIB = Path(__file__).resolve().parent.parent / "matc" / "data" / "stdlib_materials"
 UV = 'geometry("map_u", "map_v", "")'
 
 

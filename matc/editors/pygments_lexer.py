@@ -13,7 +13,7 @@ _NAME = r"[A-Za-z_][A-Za-z0-9_]*"
 
 
 class MatcLexer(RegexLexer):
-    """The matc material language (grammar/matc.lark)."""
+    """The matc material language (matc/data/grammar/matc.lark)."""
     name = "matc"
     aliases = ["matc", "mat"]
     filenames = ["*.mat"]

@@ -1,7 +1,7 @@
 """Files and imports: source text -> modules -> materials.
 
 ``import "x.mat"`` looks beside the importing file first, then in the
-directories of $MATC_PATH, then in the stdlib (``stdlib_materials/``).  An
+directories of $MATC_PATH, then in the stdlib (``matc/data/stdlib_materials/``).  An
 imported file contributes its functions (and, transitively, those it
 imports); its materials are not compiled into the importer's output.  Each
 file is read once, so import cycles are harmless.
@@ -40,11 +40,10 @@ def import_path_dirs() -> list[Path]:
 
 
 def bundled_stdlib() -> Optional[Path]:
-    here = Path(__file__).resolve().parent.parent
-    for d in (here.parent / "stdlib_materials", here / "data" / "stdlib_materials"):
-        if d.is_dir():
-            return d
-    return None
+    """The stdlib's folder, package data (real files: in a checkout, an sdist,
+    a wheel and on Windows alike)."""
+    d = Path(__file__).resolve().parent.parent / "data" / "stdlib_materials"
+    return d if d.is_dir() else None
 
 
 def stdlib_dirs(extra: Sequence[str] = ()) -> list[Path]:

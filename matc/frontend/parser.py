@@ -47,13 +47,11 @@ GRAMMAR_NAME = "matc.lark"
 
 
 def grammar_path() -> Path:
-    """The grammar ships in the repository's grammar/ folder; an installed copy
-    lives in matc/data/grammar/ (a link to the same folder)."""
-    here = Path(__file__).resolve().parent.parent
-    for p in (here.parent / "grammar" / GRAMMAR_NAME, here / "data" / "grammar" / GRAMMAR_NAME):
-        if p.exists():
-            return p
-    raise FileNotFoundError(GRAMMAR_NAME)
+    """The grammar, package data in matc/data/grammar/ (its one copy)."""
+    p = Path(__file__).resolve().parent.parent / "data" / "grammar" / GRAMMAR_NAME
+    if not p.exists():
+        raise FileNotFoundError(GRAMMAR_NAME)
+    return p
 
 
 # Human names for terminals in "expected ..." messages.

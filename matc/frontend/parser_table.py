@@ -1,6 +1,6 @@
 """Writes matc/frontend/lalr_table.json: the grammar's LALR table, analysed
 once here instead of at every start (``python -m matc.frontend.parser_table``
-after editing grammar/matc.lark or upgrading Lark; a test fails while the
+after editing matc/data/grammar/matc.lark or upgrading Lark; a test fails while the
 file is stale, and until then matc analyses the grammar at each start).
 
 The table is Lark's own serialised form (``Lark.memo_serialize``, what its

@@ -436,7 +436,7 @@ def folding_ranges(index: Index) -> list[T.FoldingRange]:
 
 # --------------------------------------------------------------------------- colours
 
-# Strings, then hex colours (which beat comments, as in grammar/matc.lark),
+# Strings, then hex colours (which beat comments, as in matc/data/grammar/matc.lark),
 # then comments: only the middle ones are colours.
 _HEX_TOKENS = re.compile(r'"(?:[^"\\\n]|\\["\\])*"|#([0-9a-fA-F]{6})(?![0-9a-zA-Z_])|#[^\n]*')
 _LINEAR_BEFORE = re.compile(r"\blinear\s*\(\s*$")

@@ -17,7 +17,7 @@ from matc.diagnostics import CODES, Diagnostic, diag, has_errors
 from matc.ir.fragments import Span
 
 # The language's own tokens that may hold '#': strings, then hex colours
-# (grammar/matc.lark: HEXCOLOR beats COMMENT), then comments.
+# (matc/data/grammar/matc.lark: HEXCOLOR beats COMMENT), then comments.
 _TOKENS = re.compile(r'"(?:[^"\\\n]|\\["\\])*"|#[0-9a-fA-F]{6}(?![0-9a-zA-Z_])|#[^\n]*')
 _DIRECTIVE = re.compile(r"#\s*matc:\s*ignore\b(\[[^\]\n]*\]?)?")
 MARKER = "matc:"

@@ -6,7 +6,7 @@ that needs a particular image can ship it beside itself instead: node N that
 nothing else binds is read from ``bitmaps/N.png`` (or ``bitmaps/N.exr``) in
 the directory of the material's source file.  Node ids name scene objects,
 so every material of a directory shares one ``bitmaps/`` folder, as they would
-share one scene; the stdlib's are in ``stdlib_materials/bitmaps/`` (made by
+share one scene; the stdlib's are in ``matc/data/stdlib_materials/bitmaps/`` (made by
 ``bench/make_stdlib_bitmaps.py``).  A scene or ``--bitmap`` always wins.
 """
 from __future__ import annotations
