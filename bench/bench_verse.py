@@ -60,7 +60,7 @@ def run(server) -> None:
     print(f"connect: median {statistics.median(times) * 1000:.0f} ms of {len(times)} "
           f"({', '.join(f'{x * 1000:.0f}' for x in times)} ms)")
 
-    stdlib = sorted(str(p) for p in (ROOT / "stdlib_materials").glob("*.mat"))
+    stdlib = sorted(str(p) for p in (ROOT / "matc" / "data" / "stdlib_materials").glob("*.mat"))
     program, _ = compile_materials(stdlib)
     tag = f"{os.getpid()}_{int(time.time())}"
     with session(server) as s:

@@ -76,8 +76,7 @@ def _shown(graph, cycles) -> str:
 #: import, so the list only shrinks.  The run layer's one orchestrator (issue
 #: 21) removes this one: the preview reads the source's bitmaps through the
 #: bake's run module, which imports the preview.
-KNOWN_CYCLE_IMPORTS = [
-    ("matc.run.preview", "matc.run.runs"),        # l.654: from matc.run.runs import source_bitmaps
+KNOWN_CYCLE_IMPORTS: list = [      # (importer, imported) of a cycle being taken apart; none now
 ]
 
 

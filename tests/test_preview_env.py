@@ -23,7 +23,7 @@ from matc.engines.evaluate import evaluate, load_image
 from matc.imageio.tonemap import DisplayTransform
 
 ROOT = Path(__file__).resolve().parent.parent
-STDLIB = ROOT / "stdlib_materials"
+STDLIB = ROOT / "matc" / "data" / "stdlib_materials"
 F64 = np.float64
 
 

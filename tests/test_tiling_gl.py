@@ -16,7 +16,7 @@ from matc.ir.context import BakeContext
 from matc.engines.evaluate import evaluate
 from matc.semantics.noise import Tiling
 
-STDLIB = Path(__file__).resolve().parent.parent / "stdlib_materials"
+STDLIB = Path(__file__).resolve().parent.parent / "matc" / "data" / "stdlib_materials"
 pytestmark = pytest.mark.gl
 
 

@@ -19,7 +19,7 @@ from matc.commands.verse_common import ServerAddress, compile_materials
 from matc.verse import codec, crypto, sync
 from matc.verse.session import MaterialNode
 
-STDLIB = sorted((ROOT / "stdlib_materials").glob("*.mat"))
+STDLIB = sorted((ROOT / "matc" / "data" / "stdlib_materials").glob("*.mat"))
 CREDS = {"MATC_VERSE_USER": "tester", "MATC_VERSE_PASSWORD": "s3cret-pw", "MATC_VERSE_CONFIG": "/nonexistent"}
 ONE = "material m {\n    c = rgb(%s, 0.2, 0.3)\n    output color(front: c * light())\n}\n"
 

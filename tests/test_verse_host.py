@@ -26,7 +26,7 @@ def _client(address, **kw):
 @pytest.fixture(scope="module")
 def stdlib_program():
     from matc import api
-    got = api.compile(sorted(glob.glob(os.path.join(ROOT, "stdlib_materials", "*.mat"))))
+    got = api.compile(sorted(glob.glob(os.path.join(ROOT, "matc", "data", "stdlib_materials", "*.mat"))))
     assert got.program is not None, got.diagnostics
     return got.program
 

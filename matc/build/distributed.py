@@ -116,7 +116,7 @@ def bake_whole(target: Target, root: str, cwd: str) -> tuple:
                 known = {p: file_hash(in_root(root, p)) for p in target.files()}
                 make_folders(target, root, place)
                 ran = run_bake(target, root, place=place)
-                made = Made(target.out, ran.status, format_text(ran.diagnostics),
+                made = Made(target.out, ran.status, format_text(ran.diagnostics, sources=ran.sources),
                             target_inputs(target, root, known, ran.imports, ran.bitmaps))
                 files = {p: Path(place(in_root(root, p))).read_bytes() for p in target.paths} if ran.status == 0 \
                     else {}
@@ -140,7 +140,7 @@ def _prepare(t: Target, root: str, client) -> _Target:
     try:
         known = {p: file_hash(in_root(root, p)) for p in t.files()}
         ran = run_bake(t, root, prepare=True)
-        st.report = format_text(ran.diagnostics)
+        st.report = format_text(ran.diagnostics, sources=ran.sources)
         st.inputs = target_inputs(t, root, known, ran.imports, ran.bitmaps)
         if ran.job is None:
             st.made = Made(t.out, ran.status, st.report)

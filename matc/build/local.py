@@ -55,7 +55,7 @@ def make_target(target: Target, root: str) -> Made:
         make_folders(target, root)
         ran = run_bake(target, root)
         inputs = target_inputs(target, root, known, ran.imports, ran.bitmaps)
-        return Made(target.out, ran.status, format_text(ran.diagnostics), inputs)
+        return Made(target.out, ran.status, format_text(ran.diagnostics, sources=ran.sources), inputs)
     except Exception as e:          # a target that breaks fails alone (and says how)
         return Made(target.out, 2, f"matc build: {target.out}: {type(e).__name__}: {e}\n")
 

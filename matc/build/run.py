@@ -23,6 +23,7 @@ class Ran:
     imports: tuple = ()                 # real paths of the files its imports read
     bitmaps: tuple = ()                 # the bitmaps/ files beside the source that it read
     job: object = None                  # prepare=True: the single map's bake job, for a cluster's bands
+    sources: object = None              # the texts its diagnostics point into (report.format_text's sources)
 
 
 def bake_request(target: Target, root: str):
@@ -75,10 +76,10 @@ def run_bake(target: Target, root: str, *, place: Optional[Callable[[str], str]]
             from matc.run.runs import prepare_bake
             got, job = prepare_bake(source, out, settings=settings, material=target.material, context=context)
             return Ran(got.exit_status() or 1 if job is None else 0, got.diagnostics, got.imports,
-                       got.shipped_bitmaps, job)
+                       got.shipped_bitmaps, job, getattr(got, "sources", None))
         res = api.bake_texture(source, out, settings=settings, material=target.material, context=context,
                                follow_links=False)
-        return Ran(res.exit_status(), res.diagnostics, res.imports, res.shipped_bitmaps)
+        return Ran(res.exit_status(), res.diagnostics, res.imports, res.shipped_bitmaps, sources=res.sources)
     from matc.run.maps import MapOptions
     o = dict(target.options)
     map_options = MapOptions(normal_strength=o.get("normal_strength", 1.0),
@@ -91,7 +92,8 @@ def run_bake(target: Target, root: str, *, place: Optional[Callable[[str], str]]
                        materials=[target.material] if target.material else None, settings=settings,
                        map_options=map_options, context=context, packages=packages)
     status = res.exit_status()
-    return Ran(status, res.diagnostics, res.imports, _set_bitmaps(res, source, target) if status == 0 else ())
+    return Ran(status, res.diagnostics, res.imports, _set_bitmaps(res, source, target) if status == 0 else (),
+               sources=res.sources)
 
 
 def _set_bitmaps(res, source: str, target: Target) -> tuple:

@@ -16,6 +16,7 @@ from matc.diagnostics import MatcError, diag
 from matc.display import display
 from matc.imageio.envmap import irradiance_coefficients
 from matc.limits import MAX_BITMAP_TEXELS, MAX_ENVIRONMENT_TEXELS
+from matc.srgb import srgb_decode_array
 
 @dataclass(frozen=True)
 class Image:
@@ -53,8 +54,7 @@ class Image:
 def srgb_to_linear(c):
     """The sRGB decoding curve, in float64 rounded once to float32 (numpy's
     float32 power differs in the last bit between CPUs)."""
-    c = np.asarray(c, dtype=np.float32).astype(np.float64)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
+    return srgb_decode_array(np.asarray(c, dtype=np.float32).astype(np.float64)).astype(np.float32)
 
 
 _IMAGES: dict = {}
