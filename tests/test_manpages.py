@@ -75,7 +75,10 @@ def _walk(group: click.Group, ctx: click.Context, path=()):
 
 
 def _commands():
-    ctx = click.Context(cli, info_name="matc")
+    # with matc's own settings: click caches a command's help option from the
+    # first context that asks, so a bare Context here left `matc -h` unknown
+    # to every later in-process run of the worker
+    ctx = click.Context(cli, info_name="matc", **cli.context_settings)
     yield ("matc",), cli, ctx
     yield from ((("matc",) + p, c, x) for p, c, x in _walk(cli, ctx))
 
