@@ -1,0 +1,297 @@
+"""Where each comment of a file goes, for matc fmt (matc.frontend.format).
+
+The file is lexed again with its comments; every construct the layout places
+(an item, a binding, an argument, a list entry, a ramp point) is anchored to
+its tokens, and every bracketed container noted.  Each comment is then
+attached to an anchor (above it, or after it on its line) or to a container
+(after its opening bracket, or at its end), and what holds a comment is
+marked as one that must be broken.  The methods at the end write those
+comments back as lines."""
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass, field
+from typing import Optional
+
+from matc.frontend import ast as A
+
+
+@dataclass
+class _Tok:
+    value: str
+    type: str
+    line: int
+    col: int
+    end_line: int
+    end_col: int
+
+
+@dataclass
+class _Anchor:
+    node: object
+    start: int            # token index of the first token
+    end: int              # token index of the last token (its comma included)
+    depth: int
+
+
+@dataclass
+class _Box:
+    """Comments attached to one anchor or container."""
+    leading: list = field(default_factory=list)    # (comment, blank_before)
+    trailing: Optional[A.Comment] = None
+    blank_before: bool = False
+
+
+class CommentPlacement:
+    """The tokens of one file, the anchors of its tree and its comments' places."""
+
+    def __init__(self, text: str, module: A.Module):
+        self.text = text
+        self.module = module
+        self.lines = text.split("\n")
+        self.toks: list[_Tok] = []
+        self.comment_toks: list[tuple[int, A.Comment]] = []   # (index of the next code token, comment)
+        self._lex()
+        self.start_at = {(t.line, t.col): i for i, t in enumerate(self.toks)}
+        self.end_at = {(t.end_line, t.end_col): i for i, t in enumerate(self.toks)}
+        self.anchors: list[_Anchor] = []
+        self.starts: dict[int, list] = {}
+        self.ends: dict[int, list] = {}
+        self.openers: dict[int, tuple] = {}    # token index -> container key
+        self.closers: dict[int, tuple] = {}
+        self.box: dict[int, _Box] = {}          # id(anchor node) -> box
+        self.header: dict[tuple, A.Comment] = {}
+        self.footer: dict[tuple, list] = {}     # container key -> [(comment, blank_before)]
+        self.forced: set = set()               # container keys that must be broken
+        self.children: dict[tuple, list] = {}   # container key -> child nodes, in order
+        self.container_of: dict[int, tuple] = {}   # id(anchor node) -> its container key
+        self.flat_cache: dict[int, Optional[str]] = {}
+        self.start_of: dict[int, int] = {}
+        self.match_of: Optional[dict[int, int]] = None   # bracket token index -> its closer
+        self.comment_lines = sorted(c.span.line for _, c in self.comment_toks)
+
+    # ------------------------------------------------------------------ tokens
+    def _lex(self):
+        from matc.frontend.parser import _parser
+        pending: list[A.Comment] = []
+        for tok in _parser().lex(self.text, dont_ignore=True):
+            if tok.type == "WS":
+                continue
+            if tok.type == "COMMENT":
+                pending.append(A.Comment(str(tok).rstrip(), _span(tok)))
+                continue
+            for c in pending:
+                self.comment_toks.append((len(self.toks), c))
+            pending = []
+            self.toks.append(_Tok(str(tok), tok.type, tok.line, tok.column, tok.end_line, tok.end_column))
+        for c in pending:
+            self.comment_toks.append((len(self.toks), c))
+
+    def idx_start(self, span) -> int:
+        return self.start_at[(span.line, span.col)]
+
+    def idx_end(self, span) -> int:
+        return self.end_at[(span.end_line, span.end_col)]
+
+    def matching(self, i: int) -> int:
+        """The index of the bracket that closes the one at token ``i``."""
+        if self.match_of is None:
+            self.match_of, open_at = {}, []
+            for j, t in enumerate(self.toks):
+                if t.type == "STRING":
+                    continue
+                if t.value in ("(", "[", "{"):
+                    open_at.append(j)
+                elif t.value in (")", "]", "}"):
+                    if not open_at:
+                        raise AssertionError("unbalanced brackets")
+                    self.match_of[open_at.pop()] = j
+        if i not in self.match_of:
+            raise AssertionError("unbalanced brackets")
+        return self.match_of[i]
+
+    # ------------------------------------------------------------------ the tree's anchors
+    def anchor(self, node, start: int, end: int, depth: int, container: tuple):
+        if end + 1 < len(self.toks) and self.toks[end + 1].value == "," and self.toks[end + 1].type == "COMMA":
+            end += 1
+        a = _Anchor(node, start, end, depth)
+        self.anchors.append(a)
+        self.starts.setdefault(start, []).append(a)
+        self.ends.setdefault(end, []).append(a)
+        self.box[id(node)] = _Box()
+        self.start_of[id(node)] = start
+        self.container_of[id(node)] = container
+        self.children.setdefault(container, []).append(node)
+
+    def container(self, key: tuple, open_i: int, close_i: int):
+        self.openers[open_i] = key
+        self.closers[close_i] = key
+        self.children.setdefault(key, [])
+
+    def collect(self):
+        file_key = ("file",)
+        self.children[file_key] = []
+        for item in self.module.items:
+            start = self.idx_start(item.span) - 1 if not isinstance(item, A.ImportDecl) else self.idx_start(item.span) - 1
+            end = self.idx_end(item.span)
+            self.anchor(item, start, end, 0, file_key)
+            if isinstance(item, A.MaterialDecl):
+                key = ("body", id(item))
+                open_i = self.idx_start(item.name_span) + 1
+                self.container(key, open_i, end)
+                for m in item.members:
+                    if isinstance(m, A.Binding):
+                        self.anchor(m, self.idx_start(m.name_span), self.idx_end(m.span), 1, key)
+                        self.expr(m.expr, 2)
+                    else:
+                        self.anchor(m, self.idx_start(m.label_span) - 1, self.idx_end(m.span), 1, key)
+                        self.args(("args", id(m)), self.idx_start(m.label_span) + 1, m.args, 2)
+            elif isinstance(item, A.FnDecl):
+                self.expr(item.body, 1)
+
+    def args(self, key, open_i, args, depth):
+        close_i = self.matching(open_i)
+        self.container(key, open_i, close_i)
+        for a in args:
+            self.anchor(a, self.idx_start(a.span), self.idx_end(a.span), depth, key)
+            self.expr(a.value, depth + 1)
+
+    def expr(self, e, depth):
+        # Iterative over operator chains, which can be thousands deep.
+        stack = [e]
+        while stack:
+            e = stack.pop()
+            if isinstance(e, A.BinOp):
+                stack += [e.right, e.left]
+            elif isinstance(e, A.Neg):
+                stack.append(e.operand)
+            elif isinstance(e, A.Paren):
+                stack.append(e.inner)
+            elif isinstance(e, A.ListExpr):
+                key = ("list", id(e))
+                self.container(key, self.idx_start(e.span), self.idx_end(e.span))
+                for x in e.items:
+                    self.anchor(x, self.idx_start(x.span), self.idx_end(x.span), depth, key)
+                    self.expr(x, depth + 1)
+            elif isinstance(e, A.Call):
+                open_i = self.idx_start(e.func_span) + 1
+                self.args(("args", id(e)), open_i, e.args, depth)
+                if e.block is not None:
+                    rpar = self.matching(open_i)
+                    key = ("block", id(e))
+                    self.container(key, rpar + 1, self.idx_end(e.span))
+                    for p in e.block:
+                        self.anchor(p, self.idx_start(p.span), self.idx_end(p.span), depth, key)
+                        self.expr(p.pos, depth + 1)
+                        self.expr(p.color, depth + 1)
+
+    # ------------------------------------------------------------------ comments
+    def attach(self):
+        inner: list = []
+        for nxt, c in self.comment_toks:
+            prev = nxt - 1
+            trailing = prev >= 0 and self.toks[prev].end_line == c.span.line
+            if trailing:
+                got = self.ends.get(prev)
+                if got:
+                    a = min(got, key=lambda a: a.depth)
+                    b = self.box[id(a.node)]
+                    if b.trailing is None:
+                        b.trailing = c
+                        self.force_parent(a.node)
+                        continue
+                if prev in self.openers and self.openers[prev] not in self.header:
+                    key = self.openers[prev]
+                    self.header[key] = c
+                    self.forced.add(key)
+                    continue
+            else:
+                got = self.starts.get(nxt)
+                if got:
+                    a = min(got, key=lambda a: a.depth)
+                    self.box[id(a.node)].leading.append((c, self._blank(c, prev)))
+                    self.force_parent(a.node)
+                    continue
+                if nxt in self.closers or nxt == len(self.toks):
+                    key = self.closers.get(nxt, ("file",))
+                    self.footer.setdefault(key, []).append((c, self._blank(c, prev)))
+                    self.forced.add(key)
+                    continue
+            inner.append((prev, nxt, c))
+        for prev, nxt, c in inner:
+            host = None
+            for a in self.anchors:
+                if a.start <= prev and nxt <= a.end and (host is None or a.depth > host.depth):
+                    host = a
+            if host is None:   # pragma: no cover - every token is inside some item
+                self.footer.setdefault(("file",), []).append((c, False))
+                continue
+            self.box[id(host.node)].leading.append((c, None))   # None: hoisted, placed last
+            self.force_parent(host.node)
+
+    def _blank(self, c: A.Comment, prev: int) -> bool:
+        """Whether an empty line separates comment ``c`` from what comes before it."""
+        if prev < 0:
+            k = bisect.bisect_left(self.comment_lines, c.span.line)
+            return k > 0 and c.span.line - self.comment_lines[k - 1] > 1
+        return c.span.line - self._last_line_before(self.toks[prev].end_line, c.span.line) > 1
+
+    def force_parent(self, node):
+        self.forced.add(self.container_of[id(node)])
+
+    def blank_before(self, node, start_line: int) -> bool:
+        """Whether an empty line separates ``node`` from the comment or code before it."""
+        prev = self.start_of[id(node)] - 1
+        last = self._last_line_before(self.toks[prev].end_line if prev >= 0 else 0, start_line)
+        return last > 0 and start_line - last > 1
+
+    def _last_line_before(self, last: int, line: int) -> int:
+        """The last line before ``line`` that holds code (``last``) or a comment."""
+        k = bisect.bisect_left(self.comment_lines, line)
+        if k > 0 and self.comment_lines[k - 1] > last:
+            return self.comment_lines[k - 1]
+        return last
+
+    def _start_idx(self, node) -> int:
+        return self.start_of[id(node)]
+
+    # ------------------------------------------------------------------ comment lines
+    def leading(self, out: list, node, ind: str, first: bool, top: bool = False):
+        """The comments above ``node``, then the blank line before it (if any)."""
+        box = self.box[id(node)]
+        genuine = [(c, b) for c, b in box.leading if b is not None]
+        hoisted = [c for c, b in box.leading if b is None]
+        for j, (c, blank) in enumerate(genuine):
+            if blank and not first and not (top and j == 0):
+                out.append("")
+            out.append(ind + c.text)
+            first = False
+        if not top or genuine:
+            tok = self.toks[self._start_idx(node)]
+            if not first and self.blank_before(node, tok.line) and not (top and not genuine):
+                out.append("")
+        for c in hoisted:
+            out.append(ind + c.text)
+
+    def trail(self, box: _Box) -> str:
+        return f"  {box.trailing.text}" if box.trailing is not None else ""
+
+    def header_text(self, key) -> str:
+        c = self.header.get(key)
+        return f"  {c.text}" if c is not None else ""
+
+    def footer_lines(self, out, key, ind, had_children: bool):
+        for j, (c, blank) in enumerate(self.footer.get(key, [])):
+            if blank and (j > 0 or had_children):
+                out.append("")
+            out.append(ind + c.text)
+
+    def src(self, span) -> str:
+        """Source text of a one-line span, verbatim."""
+        return self.lines[span.line - 1][span.col - 1:span.end_col - 1]
+
+
+
+def _span(tok):
+    from matc.ir.fragments import Span
+    return Span("", tok.line, tok.column, tok.end_line, tok.end_column)

@@ -1,0 +1,292 @@
+"""Laying out expressions for matc fmt (matc.frontend.format): a node on one
+line where it fits in WIDTH columns and holds no comment, else broken one
+argument, entry or ramp point per line."""
+from __future__ import annotations
+
+from typing import Optional
+
+from matc.frontend import ast as A
+from matc.frontend.format_comments import CommentPlacement
+
+WIDTH = 100
+MATRIX_ITEMS = 16
+INDENT = "    "
+
+
+class ExprLayout(CommentPlacement):
+    """Expressions, argument lists, lists and ramp blocks written into a _Writer."""
+
+    # Linear in the input, however deep it nests: flat widths are computed once
+    # per node, bottom-up and without recursion; a node's flat text is built
+    # only where it is written, by one pass over its subtree; and everything is
+    # written into one _Writer, so no text is ever copied into its parent's.
+    # Indentation stops growing at MAX_INDENT, so the output is linear too
+    # (1,000 levels at four spaces each would otherwise be 2 MB of spaces).
+
+    def flat_len(self, e) -> Optional[int]:
+        """The width of ``e`` on one line, or None where it cannot be on one
+        line (a comment inside, a ramp block with points, a matrix)."""
+        memo = self.flat_cache
+        if id(e) in memo:
+            return memo[id(e)]
+        stack = [(e, False)]
+        while stack:
+            x, kids_done = stack.pop()
+            if id(x) in memo:
+                continue
+            if kids_done:
+                memo[id(x)] = self._len_of(x)
+                continue
+            stack.append((x, True))
+            stack.extend((k, False) for k in self._flat_kids(x) if id(k) not in memo)
+        return memo[id(e)]
+
+    def _breakable(self, e) -> bool:
+        """Whether ``e`` can never be written on one line."""
+        if isinstance(e, A.ListExpr):
+            return ("list", id(e)) in self.forced or len(e.items) == MATRIX_ITEMS
+        if isinstance(e, A.Call):
+            return ("args", id(e)) in self.forced or (
+                e.block is not None and (bool(e.block) or ("block", id(e)) in self.forced))
+        return False
+
+    def _flat_kids(self, e) -> list:
+        if isinstance(e, A.Paren):
+            return [e.inner]
+        if isinstance(e, A.Neg):
+            return [e.operand]
+        if isinstance(e, A.BinOp):
+            return [e.left, e.right]
+        if self._breakable(e):
+            return []
+        if isinstance(e, A.ListExpr):
+            return e.items
+        if isinstance(e, A.Call):
+            return [a.value for a in e.args]
+        return []
+
+    def _len_of(self, e) -> Optional[int]:
+        """flat_len of ``e``, its children's already known."""
+        memo = self.flat_cache
+        if isinstance(e, (A.Number, A.HexColor)):
+            return len(e.text)
+        if isinstance(e, A.String):
+            return e.span.end_col - e.span.col
+        if isinstance(e, A.Name):
+            return len(e.id)
+        if self._breakable(e):
+            return None
+        if isinstance(e, (A.Paren, A.Neg, A.BinOp, A.ListExpr, A.Call)):
+            kids = [memo[id(k)] for k in self._flat_kids(e)]
+            if any(k is None for k in kids):
+                return None
+            if isinstance(e, A.Paren):
+                return kids[0] + 2
+            if isinstance(e, A.Neg):
+                return kids[0] + 1
+            if isinstance(e, A.BinOp):
+                return kids[0] + kids[1] + len(e.op) + 2
+            commas = 2 * max(len(kids) - 1, 0)
+            if isinstance(e, A.ListExpr):
+                return 2 + sum(kids) + commas
+            keywords = sum(len(a.keyword) + 2 for a in e.args if a.keyword)
+            return len(e.func) + 2 + sum(kids) + commas + keywords + (3 if e.block is not None else 0)
+        raise AssertionError(type(e))
+
+    def arg_flat_len(self, a: A.Arg) -> Optional[int]:
+        n = self.flat_len(a.value)
+        return None if n is None else n + (len(a.keyword) + 2 if a.keyword else 0)
+
+    def flat(self, e) -> str:
+        """``e`` on one line (flat_len(e) must not be None), in one pass."""
+        out: list[str] = []
+        stack: list = [e]
+        while stack:
+            x = stack.pop()
+            if isinstance(x, str):
+                out.append(x)
+            elif isinstance(x, (A.Number, A.HexColor)):
+                out.append(x.text)
+            elif isinstance(x, A.String):
+                out.append(self.src(x.span))
+            elif isinstance(x, A.Name):
+                out.append(x.id)
+            elif isinstance(x, A.Paren):
+                stack += [")", x.inner, "("]
+            elif isinstance(x, A.Neg):
+                stack += [x.operand, "-"]
+            elif isinstance(x, A.BinOp):
+                stack += [x.right, f" {x.op} ", x.left]
+            elif isinstance(x, A.Arg):
+                stack.append(x.value)
+                if x.keyword:
+                    stack.append(f"{x.keyword}: ")
+            else:
+                items = x.items if isinstance(x, A.ListExpr) else x.args
+                opener, closer = ("[", "]") if isinstance(x, A.ListExpr) else (x.func + "(", ")")
+                if isinstance(x, A.Call) and x.block is not None:
+                    closer += " {}"
+                stack.append(closer)
+                for k in range(len(items) - 1, -1, -1):
+                    stack.append(items[k])
+                    if k:
+                        stack.append(", ")
+                stack.append(opener)
+        return "".join(out)
+
+    def arg_flat(self, a: A.Arg) -> str:
+        return self.flat(a)
+
+    def expr_text(self, e, ind: str, col: int) -> str:
+        """``e`` laid out from column ``col``, continuation lines indented from ``ind``."""
+        w = _Writer(col)
+        self.write_expr(e, ind, w)
+        return w.text()
+
+    def args_text(self, key, args, ind: str, col: int) -> str:
+        w = _Writer(col)
+        self.write_args(key, args, ind, w)
+        return w.text()
+
+    def write_expr(self, e, ind: str, w: "_Writer"):
+        n = self.flat_len(e)
+        if n is not None and w.col + n <= WIDTH:
+            w.write(self.flat(e))
+        elif isinstance(e, A.Paren):
+            w.write("(")
+            self.write_expr(e.inner, ind, w)
+            w.write(")")
+        elif isinstance(e, A.Neg):
+            w.write("-")
+            self.write_expr(e.operand, ind, w)
+        elif isinstance(e, A.BinOp):
+            spine, x = [], e
+            while isinstance(x, A.BinOp):
+                spine.append(x)
+                x = x.left
+            self.write_expr(x, ind, w)
+            for b in reversed(spine):
+                w.write(f" {b.op} ")
+                self.write_expr(b.right, ind, w)
+        elif isinstance(e, A.ListExpr):
+            self.write_list(e, ind, w)
+        elif isinstance(e, A.Call):
+            w.write(e.func)
+            self.write_args(("args", id(e)), e.args, ind, w)
+            if e.block is not None:
+                w.write(" ")
+                self.write_block(e, ind, w)
+        else:
+            w.write(self.flat(e))   # atoms always have a flat form
+
+    def write_args(self, key, args, ind: str, w: "_Writer"):
+        if key not in self.forced:
+            lens = [self.arg_flat_len(a) for a in args]
+            if all(n is not None for n in lens) and w.col + 2 + sum(lens) + 2 * max(len(args) - 1, 0) <= WIDTH:
+                w.write("(" + ", ".join(self.arg_flat(a) for a in args) + ")")
+                return
+        if not args and key not in self.header and not self.footer.get(key):
+            w.write("()")
+            return
+        if self.hug(key, args, ind, w):
+            return
+        inner = _deeper(ind)
+        w.write("(" + self.header_text(key))
+        for a in args:
+            w.lines(self.leading, a, inner, first=True)
+            prefix = f"{a.keyword}: " if a.keyword else ""
+            w.newline(inner + prefix)
+            self.write_expr(a.value, inner, w)
+            w.write("," + self.trail(self.box[id(a)]))
+        w.lines(self.footer_lines, key, inner, False)
+        w.newline(ind + ")")
+
+    def hug(self, key, args, ind: str, w: "_Writer") -> bool:
+        """``f(a, [`` rows ``])``: a call whose last argument is a list, with
+        everything else on the first line.  Whether it wrote that."""
+        if not args:
+            return False
+        last = args[-1]
+        if key in self.forced or not isinstance(last.value, A.ListExpr) \
+                or self.box[id(last)].leading or self.box[id(last)].trailing:
+            return False
+        lens = [self.arg_flat_len(a) for a in args[:-1]]
+        if any(n is None for n in lens):
+            return False
+        kw = f"{last.keyword}: " if last.keyword else ""
+        if w.col + 1 + sum(n + 2 for n in lens) + len(kw) + 1 > WIDTH:
+            return False
+        w.write("(" + "".join(self.arg_flat(a) + ", " for a in args[:-1]) + kw)
+        self.write_list(last.value, ind, w)
+        w.write(")")
+        return True
+
+    def write_list(self, e: A.ListExpr, ind: str, w: "_Writer"):
+        key = ("list", id(e))
+        inner = _deeper(ind)
+        w.write("[" + self.header_text(key))
+        has_comments = any(self.box[id(x)].leading or self.box[id(x)].trailing for x in e.items)
+        flat = [self.flat_len(x) is not None for x in e.items]
+        if len(e.items) == MATRIX_ITEMS and not has_comments and all(flat):
+            for r in range(4):
+                w.newline(inner + ", ".join(self.flat(x) for x in e.items[4 * r:4 * r + 4]) + ",")
+        else:
+            for x in e.items:
+                w.lines(self.leading, x, inner, first=True)
+                w.newline(inner)
+                self.write_expr(x, inner, w)
+                w.write("," + self.trail(self.box[id(x)]))
+        w.lines(self.footer_lines, key, inner, False)
+        w.newline(ind + "]")
+
+    def write_block(self, e: A.Call, ind: str, w: "_Writer"):
+        key = ("block", id(e))
+        if not e.block and key not in self.forced:
+            w.write("{}")
+            return
+        inner = _deeper(ind)
+        w.write("{" + self.header_text(key))
+        for k, p in enumerate(e.block):
+            w.lines(self.leading, p, inner, first=(k == 0))
+            w.newline(inner)
+            self.write_expr(p.pos, inner, w)
+            w.write(": ")
+            self.write_expr(p.color, inner, w)
+            w.write(self.trail(self.box[id(p)]))
+        w.lines(self.footer_lines, key, inner, bool(e.block))
+        w.newline(ind + "}")
+
+
+# Indentation deeper than this (16 levels) is not indented further.
+MAX_INDENT = 16 * len(INDENT)
+
+
+def _deeper(ind: str) -> str:
+    return ind + INDENT if len(ind) < MAX_INDENT else ind
+
+
+class _Writer:
+    """Text written piece by piece, knowing the column it has reached."""
+
+    def __init__(self, col: int):
+        self.parts: list[str] = []
+        self.col = col
+
+    def write(self, s: str):
+        self.parts.append(s)
+        nl = s.rfind("\n")
+        self.col = self.col + len(s) if nl < 0 else len(s) - nl - 1
+
+    def newline(self, s: str = ""):
+        self.parts.append("\n" + s)
+        self.col = len(s)
+
+    def lines(self, fill, *args, **kw):
+        """Each line that ``fill(out, *args)`` appends to a list, as its own line."""
+        out: list[str] = []
+        fill(out, *args, **kw)
+        for line in out:
+            self.newline(line)
+
+    def text(self) -> str:
+        return "".join(self.parts)
