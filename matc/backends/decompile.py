@@ -396,6 +396,16 @@ class _Decompiler:
             return text, (_UNARY if text.startswith("-") else _ATOM)
         if t == T.BLENDER:
             return self.blender(i, f)
+        if t in (T.LIGHT, T.REFLECTION, T.TRANSPARENCY, T.VOLUME):
+            return self.shading_call(i, f), _ATOM
+        if t in (T.VIEW, T.GEOMETRY, T.TEXTURE, T.NOISE):
+            return self.lookup_call(i, f), _ATOM
+        return self.shaping_call(i, f), _ATOM
+
+    def shading_call(self, i, f) -> str:
+        """A light, reflection, transparency or volume, as its call."""
+        T = ir.FragmentType
+        t = f.TYPE
         if t == T.LIGHT:
             args = []
             if f.type != ir.LightType.DIRECT_AND_AMBIENT:
@@ -407,17 +417,17 @@ class _Decompiler:
             for n in ("brdf_r", "brdf_g", "brdf_b"):
                 if getattr(f, n):
                     args.append(f"{n}: {self.string(i, getattr(f, n))}")
-            return _call("light", args), _ATOM
+            return _call("light", args)
         if t == T.REFLECTION:
             return _call("reflection", [] if same_float(f.normal_falloff, 0.0)
-                         else [number_text(f.normal_falloff)]), _ATOM
+                         else [number_text(f.normal_falloff)])
         if t == T.TRANSPARENCY:
             args = []
             if not same_float(f.normal_falloff, 0.0):
                 args.append(f"normal_falloff: {number_text(f.normal_falloff)}")
             if not same_float(f.refraction_index, 1.0):
                 args.append(f"refraction_index: {number_text(f.refraction_index)}")
-            return _call("transparency", args), _ATOM
+            return _call("transparency", args)
         if t == T.VOLUME:
             args = []
             if not same_float(f.diffusion, 0.0):
@@ -425,14 +435,20 @@ class _Decompiler:
             col = (f.col_r, f.col_g, f.col_b)
             if not all(same_float(c, 0.0) for c in col):
                 args.append(f"color: {color_text(col, False)}")
-            return _call("volume", args), _ATOM
+            return _call("volume", args)
+        raise AssertionError(t)
+
+    def lookup_call(self, i, f) -> str:
+        """What reads the surface or the view: view, geometry, texture, noise."""
+        T = ir.FragmentType
+        t = f.TYPE
         if t == T.VIEW:
-            return "view()", _ATOM
+            return "view()"
         if t == T.GEOMETRY:
             layers = [f.layer_r, f.layer_g, f.layer_b]
             while layers and layers[-1] == "":
                 layers.pop()
-            return _call("geometry", [self.string(i, s) for s in layers]), _ATOM
+            return _call("geometry", [self.string(i, s) for s in layers])
         if t == T.TEXTURE:
             args = ["none" if f.bitmap == ir.NO_NODE else str(f.bitmap), self.ref(i, "mapping")]
             for n in ("layer_r", "layer_g", "layer_b"):
@@ -440,18 +456,24 @@ class _Decompiler:
                     args.append(f"{n}: {self.string(i, getattr(f, n))}")
             if not f.filtered:
                 args.append("filtered: false")
-            return _call("texture", args), _ATOM
+            return _call("texture", args)
         if t == T.NOISE:
-            return _call("noise", [CANONICAL_WORDS["noise"][f.type], self.ref(i, "mapping")]), _ATOM
+            return _call("noise", [CANONICAL_WORDS["noise"][f.type], self.ref(i, "mapping")])
+        raise AssertionError(t)
+
+    def shaping_call(self, i, f) -> str:
+        """What reshapes a signal (clamp, matrix, ramp) or picks one (animation, alternative)."""
+        T = ir.FragmentType
+        t = f.TYPE
         if t == T.CLAMP:
             if i in self.clamp3:
                 inner = self.frags[self.link(i, "data")]
                 return _call("clamp", [self.ref(self.link(i, "data"), "data"), color_text(f.limit, False),
-                                       color_text(inner.limit, False)]), _ATOM
-            return _call("min" if f.min else "max", [self.ref(i, "data"), color_text(f.limit, False)]), _ATOM
+                                       color_text(inner.limit, False)])
+            return _call("min" if f.min else "max", [self.ref(i, "data"), color_text(f.limit, False)])
         if t == T.MATRIX:
             nums = ", ".join(number_text(x) for x in f.matrix)
-            return _call("matrix", [self.ref(i, "data"), f"[{nums}]"]), _ATOM
+            return _call("matrix", [self.ref(i, "data"), f"[{nums}]"])
         if t == T.RAMP:
             args = [self.ref(i, "mapping")]
             if f.channel != ir.RampChannel.RED or f.type != ir.RampType.LINEAR:
@@ -459,11 +481,11 @@ class _Decompiler:
             if f.type != ir.RampType.LINEAR:
                 args.append(CANONICAL_WORDS["ramp_type"][f.type])
             pts = " ".join(f"{_ramp_pos(p.pos)}: {_ramp_color(p.rgb)}" for p in f.points)
-            return _call("ramp", args) + (f" {{ {pts} }}" if pts else " {}"), _ATOM
+            return _call("ramp", args) + (f" {{ {pts} }}" if pts else " {}")
         if t == T.ANIMATION:
-            return _call("animation", [self.string(i, f.label)]), _ATOM
+            return _call("animation", [self.string(i, f.label)])
         if t == T.ALTERNATIVE:
-            return _call("alternative", [self.ref(i, "alt_a"), self.ref(i, "alt_b")]), _ATOM
+            return _call("alternative", [self.ref(i, "alt_a"), self.ref(i, "alt_b")])
         raise AssertionError(t)   # outputs are written by output()
 
     def blender(self, i, f: ir.Blender) -> tuple[str, int]:
