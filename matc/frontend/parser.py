@@ -498,41 +498,52 @@ def _tok_span(file: str, tok: Token, text: str) -> Span:
     return Span(file, tok.line, tok.column, tok.end_line, tok.end_column)
 
 
-def parse(text: str, file: str = "<input>") -> tuple[Optional[A.Module], list[Diagnostic]]:
-    """Parse ``text``; returns the module (None if nothing could be recovered)
-    and the syntax diagnostics, in source order."""
-    diags: list[Diagnostic] = []
-    comments: list[A.Comment] = []
-    state = {"last_err_pos": -10, "tokens_seen": 0}
-    _BUILDER.file = file
+class _Recovery:
+    """lark's on_error callback for one parse: reports a syntax error (one
+    per spot: errors within 3 characters of the last are one mistake) and
+    says whether the parse can go on, after the recovery that lets it."""
 
-    def on_error(e: UnexpectedInput) -> bool:
+    def __init__(self, text: str, file: str, diags: list):
+        self.text = text
+        self.file = file
+        self.diags = diags
+        self.last_err_pos = -10
+
+    def __call__(self, e: UnexpectedInput) -> bool:
         if isinstance(e, UnexpectedCharacters):
-            ch = text[e.pos_in_stream] if e.pos_in_stream < len(text) else ""
-            sp = Span(file, e.line, e.column, e.line, e.column + 1)
-            if ch == '"':
-                diags.append(diag("E102", "unterminated string", sp))
-                # Skip to the end of the line: the rest of it is inside the string.
-                eol = text.find("\n", e.pos_in_stream)
-                eol = len(text) if eol < 0 else eol
-                e.interactive_parser.lexer_thread.state.line_ctr.feed(text[e.pos_in_stream:eol])
-                ip = e.interactive_parser
-                if "STRING" in _accepts(ip):
-                    ip.feed_token(Token("STRING", '""', e.pos_in_stream, e.line, e.column, e.line, e.column + 1))
-                return True
-            diags.append(diag("E101", f"unexpected character {ch!r}", sp))
-            return True
+            return self.bad_character(e)
         if not isinstance(e, UnexpectedToken):
             return False
+        return self.bad_token(e)
+
+    def bad_character(self, e: UnexpectedCharacters) -> bool:
+        text, file = self.text, self.file
+        ch = text[e.pos_in_stream] if e.pos_in_stream < len(text) else ""
+        sp = Span(file, e.line, e.column, e.line, e.column + 1)
+        if ch == '"':
+            self.diags.append(diag("E102", "unterminated string", sp))
+            # Skip to the end of the line: the rest of it is inside the string.
+            eol = text.find("\n", e.pos_in_stream)
+            eol = len(text) if eol < 0 else eol
+            e.interactive_parser.lexer_thread.state.line_ctr.feed(text[e.pos_in_stream:eol])
+            ip = e.interactive_parser
+            if "STRING" in _accepts(ip):
+                ip.feed_token(Token("STRING", '""', e.pos_in_stream, e.line, e.column, e.line, e.column + 1))
+            return True
+        self.diags.append(diag("E101", f"unexpected character {ch!r}", sp))
+        return True
+
+    def bad_token(self, e: UnexpectedToken) -> bool:
+        text, file = self.text, self.file
         tok = e.token
         pos = tok.start_pos if tok.start_pos is not None else len(text)
         ip = e.interactive_parser
         accepts = _accepts(ip)
-        close = pos - state["last_err_pos"] < 3 and tok.type != "$END"
-        if not close or not diags:
-            diags.append(diag("E100", f"unexpected {_describe(tok)}{_expected(accepts)}",
-                              _tok_span(file, tok, text)))
-        state["last_err_pos"] = pos + len(str(tok)) if tok.type != "$END" else pos
+        close = pos - self.last_err_pos < 3 and tok.type != "$END"
+        if not close or not self.diags:
+            self.diags.append(diag("E100", f"unexpected {_describe(tok)}{_expected(accepts)}",
+                                   _tok_span(file, tok, text)))
+        self.last_err_pos = pos + len(str(tok)) if tok.type != "$END" else pos
         if tok.type == "$END":
             return _close_all(ip, _tok_span(file, tok, text))
         # Recovery 1: at a token that starts a binding or an item, close what is broken.
@@ -550,6 +561,15 @@ def parse(text: str, file: str = "<input>") -> tuple[Optional[A.Module], list[Di
         if tok.type == "$END":
             return False
         return True  # Recovery 3: drop the token.
+
+
+def parse(text: str, file: str = "<input>") -> tuple[Optional[A.Module], list[Diagnostic]]:
+    """Parse ``text``; returns the module (None if nothing could be recovered)
+    and the syntax diagnostics, in source order."""
+    diags: list[Diagnostic] = []
+    comments: list[A.Comment] = []
+    _BUILDER.file = file
+    on_error = _Recovery(text, file, diags)
 
     parser = _parser()
     _COMMENTS.clear()
