@@ -560,11 +560,17 @@ def apply_scene(material: Material, scene: Optional[Scene]) -> tuple[Material, l
     or is missing (E700).  Robust to broken graphs (the pipeline reports those)."""
     if scene is None:
         return material, []
-    from matc.passes.prune import live
     diags: list[Diagnostic] = []
-    frags = dict(material.fragments)
     where = f" (scene {scene.path})" if scene.path else ""
-    # 1. outputs and sides
+    frags = _rendered_outputs(material, scene, where, diags)
+    m = _taken_paths(material, dataclasses.replace(material, fragments=frags), scene, where, diags)
+    _missing_from_scene(material, m, scene, diags)
+    return m, dedupe(diags)
+
+
+def _rendered_outputs(material: Material, scene: Scene, where: str, diags: list) -> dict:
+    """Step 1: the fragments, less the outputs and sides the scene does not render."""
+    frags = dict(material.fragments)
     if scene.outputs is not None:
         for fid, f in list(frags.items()):
             if not isinstance(f, Output):
@@ -580,8 +586,14 @@ def apply_scene(material: Material, scene: Optional[Scene]) -> tuple[Material, l
                 frags[fid] = dataclasses.replace(f, **ch)
                 diags.append(diag("N704", f"material '{material.name}': dropped the {' and '.join(ch)} of output "
                                           f"'{f.label}', which the scene does not render{where}", f.span))
-    m = dataclasses.replace(material, fragments=frags)
-    # 2. alternatives that some output still reaches, outermost first
+    return frags
+
+
+def _taken_paths(material: Material, m: Material, scene: Scene, where: str, diags: list) -> Material:
+    """Step 2: each alternative that some output still reaches replaced by the
+    path the scene takes (outermost first), and what that cuts off dropped."""
+    from matc.passes.prune import live
+    frags = dict(m.fragments)
     before = live(m)
     unreadable = _unreadable(m, scene)
     alias: dict[int, Optional[int]] = {}
@@ -611,7 +623,12 @@ def apply_scene(material: Material, scene: Optional[Scene]) -> tuple[Material, l
                      for b in material.bindings)
     m = dataclasses.replace(m, fragments={k: v for k, v in m.fragments.items() if k not in gone},
                             bindings=tuple(b for b in bindings if b.fragment not in gone))
-    # 3. what remains must exist in the scene
+    return m
+
+
+def _missing_from_scene(material: Material, m: Material, scene: Scene, diags: list) -> None:
+    """Step 3: what remains must exist in the scene (E700)."""
+    from matc.passes.prune import live
     for fid in live(m):
         f = m.fragments[fid]
         if isinstance(f, Geometry) and scene.layers is not None:
@@ -624,5 +641,4 @@ def apply_scene(material: Material, scene: Optional[Scene]) -> tuple[Material, l
             diags.append(diag("E700", f"material '{material.name}' reads bitmap node {f.bitmap}, which scene "
                                       f"{scene.path or ''} does not have (it has: "
                                       f"{', '.join(map(str, scene.bitmaps)) or 'none'})", f.span))
-    return m, dedupe(diags)
 
