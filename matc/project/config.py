@@ -252,6 +252,13 @@ def _table(doc: dict, path: str):
 def load_config(path: str) -> Settings:
     """The settings a config file gives (E902, with the place, when it is
     unreadable or wrong: exit status 2)."""
+    table, text, prefix = _read_table(path)
+    root = os.path.dirname(os.path.abspath(path))
+    return Settings(source=path, root=root, **_TableReader(path, text, prefix, table).settings(root))
+
+
+def _read_table(path: str) -> tuple[dict, str, tuple]:
+    """(matc's table of the file, the file's text, the key path of that table)."""
     try:
         with open(path, "rb") as f:
             data = without_bom(f.read())     # Windows editors save one
@@ -265,59 +272,72 @@ def load_config(path: str) -> Settings:
     if not isinstance(table, dict):
         got = _place(text, prefix)
         raise _bad(path, "'tool.matc' must be a table of settings", *(_line_col(text, got[1]) if got else (1, 1)))
-    root = os.path.dirname(os.path.abspath(path))
+    return table, text, prefix
 
-    def bad(keys, message: str, at_value: bool = True) -> MatcError:
+
+class _TableReader:
+    """The values of matc's table checked one by one, each mistake an E902
+    at the place of the value (or key) it is about."""
+
+    def __init__(self, path: str, text: str, prefix: tuple, table: dict):
+        self.path = path
+        self.text = text
+        self.prefix = prefix
+        self.table = table
+
+    def bad(self, keys, message: str, at_value: bool = True) -> MatcError:
         """E902 at the value of ``keys`` (a key, or a key path below the
         table), or at the key itself."""
-        got = _place(text, prefix + ((keys,) if isinstance(keys, str) else tuple(keys)))
-        return _bad(path, message, *(_line_col(text, got[at_value]) if got else (1, 1)))
+        got = _place(self.text, self.prefix + ((keys,) if isinstance(keys, str) else tuple(keys)))
+        return _bad(self.path, message, *(_line_col(self.text, got[at_value]) if got else (1, 1)))
 
-    def strings(key: str) -> tuple[str, ...]:
-        return _strings(table[key], f"'{key}'", lambda m: bad(key, m))
+    def strings(self, key: str) -> tuple[str, ...]:
+        return _strings(self.table[key], f"'{key}'", lambda m: self.bad(key, m))
 
-    def selectors(where, v) -> tuple[str, ...]:
+    def selectors(self, where, v) -> tuple[str, ...]:
         for s in v:
             problem = selector_problem(s)
             if problem:
                 name = where if isinstance(where, str) else where[-1]
-                raise bad(where, f"in '{name}': {problem}")
+                raise self.bad(where, f"in '{name}': {problem}")
         return tuple(v)
 
-    got: dict = {}
-    for key in table:
-        if key not in _KEYS and key not in _OTHER_COMMANDS:
-            raise bad(key, f"unknown key '{key}' (known: {', '.join(_KEYS + _OTHER_COMMANDS)})", at_value=False)
-    if "select" in table:
-        got["select"] = selectors("select", strings("select"))
-    if "ignore" in table:
-        got["ignore"] = selectors("ignore", strings("ignore"))
-    if "fail-on" in table:
-        v = table["fail-on"]
-        if not isinstance(v, str) or v not in FAIL_ON:
-            raise bad("fail-on", f"'fail-on' must be one of {', '.join(FAIL_ON)}, not {_kind(v)}")
-        got["fail_on"] = v
-    for key in ("exclude", "extend-exclude"):
-        if key in table:
-            got[key.replace("-", "_")] = strings(key)
-    if "import-path" in table:
-        got["import_path"] = tuple(os.path.normpath(os.path.join(root, p)) for p in strings("import-path"))
-    if "approx-error" in table:
-        try:
-            got["approx_error"] = parse_approx_error(table["approx-error"])
-        except ValueError as e:
-            raise bad("approx-error", f"'approx-error': {e}") from None
-    if "per-file-ignores" in table:
-        pfi = table["per-file-ignores"]
-        if not isinstance(pfi, dict):
-            raise bad("per-file-ignores", f"'per-file-ignores' must be a table of glob = [codes], not {_kind(pfi)}")
-        entries = []
-        for glob, codes in pfi.items():
-            where = ("per-file-ignores", glob)
-            codes = _strings(codes, f"per-file-ignores '{glob}'", lambda m, w=where: bad(w, m))
-            entries.append((glob, selectors(where, codes)))
-        got["per_file_ignores"] = tuple(entries)
-    return Settings(source=path, root=root, **got)
+    def settings(self, root: str) -> dict:
+        """Settings' fields, as keyword arguments; ``root``: the directory paths are relative to."""
+        got: dict = {}
+        for key in self.table:
+            if key not in _KEYS and key not in _OTHER_COMMANDS:
+                raise self.bad(key, f"unknown key '{key}' (known: {', '.join(_KEYS + _OTHER_COMMANDS)})", at_value=False)
+        if "select" in self.table:
+            got["select"] = self.selectors("select", self.strings("select"))
+        if "ignore" in self.table:
+            got["ignore"] = self.selectors("ignore", self.strings("ignore"))
+        if "fail-on" in self.table:
+            v = self.table["fail-on"]
+            if not isinstance(v, str) or v not in FAIL_ON:
+                raise self.bad("fail-on", f"'fail-on' must be one of {', '.join(FAIL_ON)}, not {_kind(v)}")
+            got["fail_on"] = v
+        for key in ("exclude", "extend-exclude"):
+            if key in self.table:
+                got[key.replace("-", "_")] = self.strings(key)
+        if "import-path" in self.table:
+            got["import_path"] = tuple(os.path.normpath(os.path.join(root, p)) for p in self.strings("import-path"))
+        if "approx-error" in self.table:
+            try:
+                got["approx_error"] = parse_approx_error(self.table["approx-error"])
+            except ValueError as e:
+                raise self.bad("approx-error", f"'approx-error': {e}") from None
+        if "per-file-ignores" in self.table:
+            pfi = self.table["per-file-ignores"]
+            if not isinstance(pfi, dict):
+                raise self.bad("per-file-ignores", f"'per-file-ignores' must be a table of glob = [codes], not {_kind(pfi)}")
+            entries = []
+            for glob, codes in pfi.items():
+                where = ("per-file-ignores", glob)
+                codes = _strings(codes, f"per-file-ignores '{glob}'", lambda m, w=where: self.bad(w, m))
+                entries.append((glob, self.selectors(where, codes)))
+            got["per_file_ignores"] = tuple(entries)
+        return got
 
 
 def _strings(v, name: str, bad) -> tuple[str, ...]:
