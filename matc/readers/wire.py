@@ -255,32 +255,9 @@ def decode_stream(data: bytes, *, source: str = "<bytes>",
         cmd = r.data[start]
         try:
             if cmd == CMD_NODE_CREATE:
-                r.pos += 1
-                node_id = r.u32("node_create.node_id")
-                ntype = r.u8("node_create.type")
-                r.u8("node_create.owner")
-                if ntype != NODE_TYPE_MATERIAL:
-                    # Not a material node: matc has nothing to read in it.
-                    if node_id not in nodes:
-                        skipped_nodes.add(node_id)
-                elif node_id == U32_ANY:
-                    r.report("E502", start, r.pos, "node_create with node id 0xFFFFFFFF asks the "
-                                                    "server to choose an id; the commands that "
-                                                    "follow cannot name that node", Severity.WARNING)
-                else:
-                    skipped_nodes.discard(node_id)
-                    node_for(node_id, start)
+                _node_create(r, start, nodes, skipped_nodes, node_for)
             elif cmd == CMD_FRAGMENT_CREATE:
-                r.pos += 1
-                node_id = r.u32("m_fragment.node_id")
-                frag_id = r.u16("m_fragment.frag_id")
-                ftype = r.u8("m_fragment.type")
-                frag = None
-                if ftype <= FragmentType.OUTPUT:
-                    cls = FRAGMENT_CLASSES[FragmentType(ftype)]
-                    values = _read_fields(r, cls, start)
-                    frag = cls(**values, span=r.span(start, r.pos))
-                _apply(r, nodes, skipped_nodes, node_for, start, node_id, frag_id, frag)
+                _fragment_create(r, start, nodes, skipped_nodes, node_for)
             else:
                 r.report("E501", start, start + 1,
                          f"command id {cmd} (0x{cmd:02x}) is not a material command matc reads "
@@ -299,6 +276,39 @@ def decode_stream(data: bytes, *, source: str = "<bytes>",
         Material(f"node{n.node_id}", {s: n.slots[s] for s in sorted(n.slots)}, span=n.span)
         for n in nodes.values())
     return DecodeResult(materials, r.diags, tuple(nodes), r.pos)
+
+
+def _node_create(r: _Reader, start: int, nodes, skipped_nodes, node_for) -> None:
+    """Read one node_create: a material node is made known, any other kept as skipped."""
+    r.pos += 1
+    node_id = r.u32("node_create.node_id")
+    ntype = r.u8("node_create.type")
+    r.u8("node_create.owner")
+    if ntype != NODE_TYPE_MATERIAL:
+        # Not a material node: matc has nothing to read in it.
+        if node_id not in nodes:
+            skipped_nodes.add(node_id)
+    elif node_id == U32_ANY:
+        r.report("E502", start, r.pos, "node_create with node id 0xFFFFFFFF asks the "
+                                        "server to choose an id; the commands that "
+                                        "follow cannot name that node", Severity.WARNING)
+    else:
+        skipped_nodes.discard(node_id)
+        node_for(node_id, start)
+
+
+def _fragment_create(r: _Reader, start: int, nodes, skipped_nodes, node_for) -> None:
+    """Read one m_fragment_create (a type past OUTPUT is a destroy) and apply it."""
+    r.pos += 1
+    node_id = r.u32("m_fragment.node_id")
+    frag_id = r.u16("m_fragment.frag_id")
+    ftype = r.u8("m_fragment.type")
+    frag = None
+    if ftype <= FragmentType.OUTPUT:
+        cls = FRAGMENT_CLASSES[FragmentType(ftype)]
+        values = _read_fields(r, cls, start)
+        frag = cls(**values, span=r.span(start, r.pos))
+    _apply(r, nodes, skipped_nodes, node_for, start, node_id, frag_id, frag)
 
 
 def _apply(r: _Reader, nodes, skipped_nodes, node_for, start: int, node_id: int,
