@@ -299,6 +299,38 @@ def _expand_one(spec: dict, i: int, root: str, default_out: Optional[str], out_s
     for key in spec:
         if key not in known:
             bad(f"unknown key '{display(key)}' in target {i + 1} (known: {', '.join(sorted(known))})", key, i)
+    sources = _sources(spec, i, root, bad)
+    materials = _strings(spec, "materials", ["*"], bad, i)
+    maps = _strings(spec, "maps", ["color"], bad, i)
+    sizes = _sizes(spec, i, bad)
+    formats = _strings(spec, "formats", ["exr"], bad, i)
+    from matc.runtime.image_files import KINDS
+    known = [ext[1:] for ext in KINDS]
+    for f in formats:
+        if f not in known:
+            bad(f"format '{display(f)}' is not {', '.join(known[:-1])} or {known[-1]}", "formats", i)
+    options = _options(spec, i, bad)
+    out = spec.get("out", default_out)
+    problem = _pattern_problem(out) if "out" in spec else None
+    if problem:
+        bad(problem, "out", i)
+    if problem or out is None:      # (a bad [build] out is reported once, at its line)
+        return []
+    opts = tuple(sorted(options))
+    targets = []
+    for src, mat, mp, (w, h), fmt in itertools.product(sources, materials, maps, sizes, formats):
+        fields = {"stem": Path(src).stem, "material": mat if mat != "*" else "{material}", "map": mp,
+                  "size": f"{w}x{h}", "ext": fmt, "samples": str(dict(opts).get("samples", "auto")),
+                  "precision": dict(opts).get("precision", "float32"), "format": dict(opts).get("format", "half")}
+        path = out
+        for k, v in fields.items():
+            path = path.replace("{" + k + "}", v)
+        targets.append(Target(path, src, None if mat == "*" else mat, mp, w, h, opts, out_span))
+    return targets
+
+
+def _sources(spec: dict, i: int, root: str, bad) -> list[str]:
+    """The files the target's source patterns match, relative to ``root``, each once."""
     sources = []
     for pattern in _strings(spec, "sources", None, bad, i):
         found = sorted(glob.glob(os.path.join(glob.escape(root), pattern), recursive=True))
@@ -306,8 +338,11 @@ def _expand_one(spec: dict, i: int, root: str, default_out: Optional[str], out_s
         if not found:
             bad(f"'{display(pattern)}' matches no file", "sources", i)
         sources += [f for f in found if f not in sources]
-    materials = _strings(spec, "materials", ["*"], bad, i)
-    maps = _strings(spec, "maps", ["color"], bad, i)
+    return sources
+
+
+def _sizes(spec: dict, i: int, bad) -> list[tuple[int, int]]:
+    """(width, height) of each size the target asks for."""
     sizes = []
     for s in _strings(spec, "sizes", ["1024"], bad, i):
         wh = _size(s)
@@ -315,12 +350,11 @@ def _expand_one(spec: dict, i: int, root: str, default_out: Optional[str], out_s
             bad(f"size '{display(s)}' is not W or WxH (1 to 65536)", "sizes", i)
         else:
             sizes.append(wh)
-    formats = _strings(spec, "formats", ["exr"], bad, i)
-    from matc.runtime.image_files import KINDS
-    known = [ext[1:] for ext in KINDS]
-    for f in formats:
-        if f not in known:
-            bad(f"format '{display(f)}' is not {', '.join(known[:-1])} or {known[-1]}", "formats", i)
+    return sizes
+
+
+def _options(spec: dict, i: int, bad) -> list[tuple]:
+    """(name, value) of each bake option the target sets, each checked against its kind and choices."""
     options = []
     for name, (kind, _default) in OPTIONS.items():
         if name not in spec:
@@ -343,23 +377,7 @@ def _expand_one(spec: dict, i: int, root: str, default_out: Optional[str], out_s
             bad(f"'samples' must be 1 to {MAX_SAMPLES}", name, i)
             continue
         options.append((name, tuple(v) if kind is list else v))
-    out = spec.get("out", default_out)
-    problem = _pattern_problem(out) if "out" in spec else None
-    if problem:
-        bad(problem, "out", i)
-    if problem or out is None:      # (a bad [build] out is reported once, at its line)
-        return []
-    opts = tuple(sorted(options))
-    targets = []
-    for src, mat, mp, (w, h), fmt in itertools.product(sources, materials, maps, sizes, formats):
-        fields = {"stem": Path(src).stem, "material": mat if mat != "*" else "{material}", "map": mp,
-                  "size": f"{w}x{h}", "ext": fmt, "samples": str(dict(opts).get("samples", "auto")),
-                  "precision": dict(opts).get("precision", "float32"), "format": dict(opts).get("format", "half")}
-        path = out
-        for k, v in fields.items():
-            path = path.replace("{" + k + "}", v)
-        targets.append(Target(path, src, None if mat == "*" else mat, mp, w, h, opts, out_span))
-    return targets
+    return options
 
 
 def material_names(source: str) -> Optional[list[str]]:
