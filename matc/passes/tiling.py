@@ -581,6 +581,13 @@ def analyse_tiling(material: Material, root: int, side: str, context) -> TilingA
         else:
             out = value(ns, frag, shapes.__getitem__, fid, context)
         shapes[fid] = tuple(_own(s, fid) for s in out)
+    return TilingAnalysis(shapes, noise, tuple(_untileable(material, root, shapes) + notes))
+
+
+def _untileable(material: Material, root: int, shapes: dict) -> list:
+    """W720 for each fragment that keeps ``root``'s value from repeating over
+    the plane, with its reasons (in order, once each)."""
+    frags = material.fragments
     result = tuple(_own(s, root) for s in shapes[root])
     for i, s in enumerate(result):
         if isinstance(s, Affine):
@@ -590,7 +597,6 @@ def analyse_tiling(material: Material, root: int, side: str, context) -> TilingA
     for s in result:
         for fid, why in getattr(s, "causes", ()):
             whys.setdefault(fid, {}).setdefault(why, None)
-    broken = [diag("W720", f"{describe(fid, frags[fid], material.ids_written)} cannot tile: {_reasons(why)}; "
-                           f"the bake's opposite edges will not meet", frags[fid].span)
-              for fid, why in whys.items()]
-    return TilingAnalysis(shapes, noise, tuple(broken + notes))
+    return [diag("W720", f"{describe(fid, frags[fid], material.ids_written)} cannot tile: {_reasons(why)}; "
+                        f"the bake's opposite edges will not meet", frags[fid].span)
+            for fid, why in whys.items()]
