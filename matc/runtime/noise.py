@@ -285,38 +285,9 @@ def perlin(x, y, z, dtype=np.float64, period: tuple = UNTILED) -> np.ndarray:
         # in the core's cache, where a new temporary each time would not
         scratch = np.empty(shape, dtype) if shape else None
         if np.ndim(zf) == 0:
-            tables, row = _plane_tables(int(zi), zf, dtype), (a, b)
-
-            def corner(di, dj, dk):
-                gx, gy, gz_term = tables[dj, dk]
-                r = row[di]
-                t = _at(gx, r)
-                t *= xs[di]
-                s = _at(gy, r, scratch)
-                s *= ys[dj]
-                t += s
-                t += _at(gz_term, r, scratch)
-                return t
+            corner = _plane_corner(_plane_tables(int(zi), zf, dtype), (a, b), xs, ys, scratch)
         else:
-            g_at = _solid_tables(dtype)
-            rows = {(0, 0): _at(P, a), (0, 1): _at(P_next, a), (1, 0): _at(P, b), (1, 1): _at(P_next, b)}
-            for r in rows.values():
-                r += zi
-            zs = (zf, zf - one)
-
-            def corner(di, dj, dk):
-                r = rows[di, dj]
-                gx, gy, gz = g_at[dk]
-                t = _at(gx, r)
-                t *= xs[di]
-                s = _at(gy, r, scratch)
-                s *= ys[dj]
-                t += s
-                s = _at(gz, r, scratch)
-                s *= zs[dk]
-                t += s
-                return t
-
+            corner = _solid_corner(_solid_tables(dtype), a, b, zi, (zf, zf - one), xs, ys, scratch)
         x0 = _lerp_into(u, corner(0, 0, 0), corner(1, 0, 0))
         x1 = _lerp_into(u, corner(0, 1, 0), corner(1, 1, 0))
         x2 = _lerp_into(u, corner(0, 0, 1), corner(1, 0, 1))
@@ -324,6 +295,43 @@ def perlin(x, y, z, dtype=np.float64, period: tuple = UNTILED) -> np.ndarray:
         n = _lerp_into(w, _lerp_into(v, x0, x1), _lerp_into(v, x2, x3))
         n = np.clip(n, -one, one, out=n if n.ndim else None)
         return _finish(n, finite, dtype)
+
+
+def _plane_corner(tables, row: tuple, xs: tuple, ys: tuple, scratch):
+    """perlin's corner term where z is one number: the z gradient's term is
+    in the plane's tables, so each corner is two lookups and a third added."""
+    def corner(di, dj, dk):
+        gx, gy, gz_term = tables[dj, dk]
+        r = row[di]
+        t = _at(gx, r)
+        t *= xs[di]
+        s = _at(gy, r, scratch)
+        s *= ys[dj]
+        t += s
+        t += _at(gz_term, r, scratch)
+        return t
+    return corner
+
+
+def _solid_corner(g_at, a, b, zi, zs: tuple, xs: tuple, ys: tuple, scratch):
+    """perlin's corner term where z varies: three gradient lookups per corner."""
+    rows = {(0, 0): _at(_PERM2, a), (0, 1): _at(_PERM2_NEXT, a), (1, 0): _at(_PERM2, b), (1, 1): _at(_PERM2_NEXT, b)}
+    for r in rows.values():
+        r += zi
+
+    def corner(di, dj, dk):
+        r = rows[di, dj]
+        gx, gy, gz = g_at[dk]
+        t = _at(gx, r)
+        t *= xs[di]
+        s = _at(gy, r, scratch)
+        s *= ys[dj]
+        t += s
+        s = _at(gz, r, scratch)
+        s *= zs[dk]
+        t += s
+        return t
+    return corner
 
 
 def point(x, y, z, dtype=np.float64, period: tuple = UNTILED) -> np.ndarray:
