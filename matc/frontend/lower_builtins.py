@@ -1,7 +1,7 @@
 """The fragments a built-in call makes, from its argument values.
 
-matc.frontend.lower checks and lowers a call's arguments; what they then
-become is a fact of the built-in alone, so each built-in has its maker here,
+matc.frontend.lower_calls checks and lowers a call's arguments; what they
+then become is a fact of the built-in alone, so each built-in has its maker here,
 in one table, and none of them reports an error: the checks that can fail
 (``constants_problem``) run before.  Calls that lower to ramps (sin, pow,
 mod, ...) make a placeholder ramp that matc.frontend.approximate resolves
