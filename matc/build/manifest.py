@@ -352,13 +352,7 @@ def _expand_one(spec: dict, i: int, root: str, default_out: Optional[str], out_s
     for key in spec:
         if key not in known:
             bad(f"unknown key '{display(key)}' in target {i + 1} (known: {', '.join(sorted(known))})", key, i)
-    sources = []
-    for pattern in _strings(spec, "sources", None, bad, i):
-        found = sorted(glob.glob(os.path.join(glob.escape(root), pattern), recursive=True))
-        found = [os.path.relpath(f, root) for f in found if os.path.isfile(f)]
-        if not found:
-            bad(f"'{display(pattern)}' matches no file", "sources", i)
-        sources += [f for f in found if f not in sources]
+    sources = _sources(spec, i, root, bad)
     materials = _strings(spec, "materials", ["*"], bad, i)
     packages = _package_patterns(spec, bad, i)
     as_set = spec.get("set", False)
@@ -367,6 +361,64 @@ def _expand_one(spec: dict, i: int, root: str, default_out: Optional[str], out_s
     as_set = as_set is True or bool(packages)
     # a package alone bakes the maps it is made of (as matc bake --gltf does without --map)
     maps = _strings(spec, "maps", ["color"], bad, i) if "maps" in spec or not packages else []
+    sizes = _sizes(spec, i, bad)
+    formats = _formats(spec, i, packages, bad)
+    options = _options(spec, i, bad)
+    out = spec.get("out", default_out)
+    problem = _pattern_problem(out) if "out" in spec else None
+    if problem:
+        bad(problem, "out", i)
+    if problem or out is None:      # (a bad [build] out is reported once, at its line)
+        return []
+    opts = tuple(sorted(options))
+    if as_set and dict(opts).get("shrink_constant"):
+        bad("'shrink_constant' writes a single map as 1x1; a texture set's maps keep their size", "shrink_constant",
+            i)
+        return []
+    targets = []
+    for src, mat, (w, h), fmt in itertools.product(sources, materials, sizes, formats):
+        targets += _targets_of(out, src, mat, (w, h), fmt, opts, out_span, maps, packages, as_set)
+    return targets
+
+
+def _targets_of(out: str, src: str, mat: str, size: tuple, fmt: str, opts: tuple, out_span: Span, maps: list,
+                packages: dict, as_set: bool) -> list[Target]:
+    """The targets of one source, material, size and format: one set (its
+    maps and packages), or one target per map."""
+    w, h = size
+    fields = {"stem": Path(src).stem, "material": mat if mat != "*" else "{material}", "map": "{map}",
+              "size": f"{w}x{h}", "ext": fmt, "samples": str(dict(opts).get("samples", "auto")),
+              "precision": dict(opts).get("precision", "float32"), "format": dict(opts).get("format", "half")}
+    material = None if mat == "*" else mat
+    if as_set:
+        pattern = _filled(out, fields)
+        return [Target(pattern.replace("{map}", (maps or ["albedo"])[0]), src, material, ",".join(maps),
+                       w, h, opts, out_span, wanted=tuple(dict.fromkeys(maps)), pattern=pattern,
+                       packages=tuple((k, _filled(p, fields)) for k, p in packages.items()))]
+    targets = []
+    for mp in maps:
+        path = _filled(out, {**fields, "map": mp})
+        if mp in SET_MAPS:      # a map only a set makes: a set of one
+            targets.append(Target(path, src, material, mp, w, h, opts, out_span, wanted=(mp,), pattern=path))
+        else:
+            targets.append(Target(path, src, material, mp, w, h, opts, out_span))
+    return targets
+
+
+def _sources(spec: dict, i: int, root: str, bad) -> list[str]:
+    """The files the target's source patterns match, relative to ``root``, each once."""
+    sources = []
+    for pattern in _strings(spec, "sources", None, bad, i):
+        found = sorted(glob.glob(os.path.join(glob.escape(root), pattern), recursive=True))
+        found = [os.path.relpath(f, root) for f in found if os.path.isfile(f)]
+        if not found:
+            bad(f"'{display(pattern)}' matches no file", "sources", i)
+        sources += [f for f in found if f not in sources]
+    return sources
+
+
+def _sizes(spec: dict, i: int, bad) -> list[tuple[int, int]]:
+    """(width, height) of each size the target asks for."""
     sizes = []
     for s in _strings(spec, "sizes", ["1024"], bad, i):
         wh = _size(s)
@@ -374,6 +426,11 @@ def _expand_one(spec: dict, i: int, root: str, default_out: Optional[str], out_s
             bad(f"size '{display(s)}' is not W or WxH (1 to 65536)", "sizes", i)
         else:
             sizes.append(wh)
+    return sizes
+
+
+def _formats(spec: dict, i: int, packages: dict, bad) -> list[str]:
+    """The file formats the target asks for (a glTF package's images are PNG)."""
     formats = _strings(spec, "formats", ["png"] if "gltf" in packages else ["exr"], bad, i)
     from matc.imageio.files import KINDS
     known = [ext[1:] for ext in KINDS]
@@ -382,6 +439,11 @@ def _expand_one(spec: dict, i: int, root: str, default_out: Optional[str], out_s
             bad(f"format '{display(f)}' is not {', '.join(known[:-1])} or {known[-1]}", "formats", i)
         elif "gltf" in packages and f != "png":
             bad(f"format '{display(f)}': a glTF package's images are PNG (formats = [\"png\"])", "formats", i)
+    return formats
+
+
+def _options(spec: dict, i: int, bad) -> list[tuple]:
+    """(name, value) of each bake option the target sets, each checked against its kind and choices."""
     options = []
     for name, (kind, _default) in OPTIONS.items():
         if name not in spec:
@@ -404,36 +466,7 @@ def _expand_one(spec: dict, i: int, root: str, default_out: Optional[str], out_s
             bad(f"'samples' must be 1 to {MAX_SAMPLES}", name, i)
             continue
         options.append((name, tuple(v) if kind is list else v))
-    out = spec.get("out", default_out)
-    problem = _pattern_problem(out) if "out" in spec else None
-    if problem:
-        bad(problem, "out", i)
-    if problem or out is None:      # (a bad [build] out is reported once, at its line)
-        return []
-    opts = tuple(sorted(options))
-    if as_set and dict(opts).get("shrink_constant"):
-        bad("'shrink_constant' writes a single map as 1x1; a texture set's maps keep their size", "shrink_constant",
-            i)
-        return []
-    targets = []
-    for src, mat, (w, h), fmt in itertools.product(sources, materials, sizes, formats):
-        fields = {"stem": Path(src).stem, "material": mat if mat != "*" else "{material}", "map": "{map}",
-                  "size": f"{w}x{h}", "ext": fmt, "samples": str(dict(opts).get("samples", "auto")),
-                  "precision": dict(opts).get("precision", "float32"), "format": dict(opts).get("format", "half")}
-        material = None if mat == "*" else mat
-        if as_set:
-            pattern = _filled(out, fields)
-            targets.append(Target(pattern.replace("{map}", (maps or ["albedo"])[0]), src, material, ",".join(maps),
-                                  w, h, opts, out_span, wanted=tuple(dict.fromkeys(maps)), pattern=pattern,
-                                  packages=tuple((k, _filled(p, fields)) for k, p in packages.items())))
-            continue
-        for mp in maps:
-            path = _filled(out, {**fields, "map": mp})
-            if mp in SET_MAPS:      # a map only a set makes: a set of one
-                targets.append(Target(path, src, material, mp, w, h, opts, out_span, wanted=(mp,), pattern=path))
-            else:
-                targets.append(Target(path, src, material, mp, w, h, opts, out_span))
-    return targets
+    return options
 
 
 def _filled(pattern: str, fields: dict) -> str:

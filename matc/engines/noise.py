@@ -335,6 +335,43 @@ def perlin(x, y, z, dtype=np.float64, period: tuple = UNTILED) -> np.ndarray:
         return _finish(n, finite, dtype)
 
 
+def _plane_corner(tables, row: tuple, xs: tuple, ys: tuple, scratch):
+    """perlin's corner term where z is one number: the z gradient's term is
+    in the plane's tables, so each corner is two lookups and a third added."""
+    def corner(di, dj, dk):
+        gx, gy, gz_term = tables[dj, dk]
+        r = row[di]
+        t = _at(gx, r)
+        t *= xs[di]
+        s = _at(gy, r, scratch)
+        s *= ys[dj]
+        t += s
+        t += _at(gz_term, r, scratch)
+        return t
+    return corner
+
+
+def _solid_corner(g_at, a, b, zi, zs: tuple, xs: tuple, ys: tuple, scratch):
+    """perlin's corner term where z varies: three gradient lookups per corner."""
+    rows = {(0, 0): _at(_PERM2, a), (0, 1): _at(_PERM2_NEXT, a), (1, 0): _at(_PERM2, b), (1, 1): _at(_PERM2_NEXT, b)}
+    for r in rows.values():
+        r += zi
+
+    def corner(di, dj, dk):
+        r = rows[di, dj]
+        gx, gy, gz = g_at[dk]
+        t = _at(gx, r)
+        t *= xs[di]
+        s = _at(gy, r, scratch)
+        s *= ys[dj]
+        t += s
+        s = _at(gz, r, scratch)
+        s *= zs[dk]
+        t += s
+        return t
+    return corner
+
+
 def point(x, y, z, dtype=np.float64, period: tuple = UNTILED) -> np.ndarray:
     """Cell noise in [0, 1]: the value of the nearest jittered feature point."""
     dtype = np.dtype(dtype)
