@@ -349,6 +349,27 @@ def test_approx_error_has_one_range_for_the_flag_and_the_file(tmp_path, value, o
         assert toml_ok == ok, toml_value
 
 
+def test_approx_error_default_is_applied_in_one_place():
+    """The default (1/1024) is one constant, frontend/approximate.py's; the
+    configuration resolves it for every configured run and load_source for
+    the callers with no configuration; every other layer passes the value
+    down (MaterialLowering takes it as a required argument)."""
+    import inspect
+    from matc.frontend.approximate import DEFAULT_APPROX_ERROR
+    from matc.frontend.lower import MaterialLowering
+    from matc.readers.dispatch import read_input
+    naming = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "matc").rglob("*.py")
+                    if "DEFAULT_APPROX_ERROR" in p.read_text(encoding="utf-8"))
+    assert naming == ["matc/frontend/approximate.py", "matc/frontend/loader.py", "matc/project/config.py"]
+    assert (inspect.signature(MaterialLowering).parameters["approx_error"].default
+            is inspect.Parameter.empty)
+    assert Settings().approx_error == DEFAULT_APPROX_ERROR == 1 / 1024
+    wave = 'material m {\n    u = geometry("map_u", "map_u", "map_u")\n    output color(sin(u * 6))\n}\n'
+    unset, given = (read_input("w.mat", data=wave.encode(), approx_error=e) for e in (None, DEFAULT_APPROX_ERROR))
+    coarse = read_input("w.mat", data=wave.encode(), approx_error=1 / 16)
+    assert unset.materials and repr(unset.materials) == repr(given.materials) != repr(coarse.materials)
+
+
 @pytest.mark.parametrize("name, table", [("matc.toml", 'ignore = ["W402"]\n'),
                                          ("pyproject.toml", '[tool.matc]\nignore = ["W402"]\n')])
 def test_a_configuration_saved_with_a_byte_order_mark_is_read(tmp_path, name, table):

@@ -102,11 +102,15 @@ def _inside(real: str, root: str) -> bool:
 
 
 def load_source(text: str, path: str, import_path: Sequence[str] = (),
-                approx_error: float = DEFAULT_APPROX_ERROR, range_context=None) -> Loaded:
+                approx_error: Optional[float] = None, range_context=None) -> Loaded:
     """Parse and lower one file (and read what it imports; ``import_path``:
     directories searched before $MATC_PATH, and allowed as it is;
-    ``approx_error``: the target error of built-ins lowered to ramps, over
+    ``approx_error``: the target error of built-ins lowered to ramps (None:
+    DEFAULT_APPROX_ERROR, resolved here for every caller that has no
+    configuration; a configured run passes its Settings' value), over
     the ranges proven in ``range_context``, a BakeContext or None: the default)."""
+    if approx_error is None:
+        approx_error = DEFAULT_APPROX_ERROR
     diags: list[Diagnostic] = []
     module, syntax = parse(text, path)
     diags += syntax

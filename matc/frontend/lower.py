@@ -101,7 +101,7 @@ class ModuleScope:
 
 class MaterialLowering:
     def __init__(self, decl: A.MaterialDecl, scope: ModuleScope, diags: list,
-                 approx_error: float = approximate.DEFAULT_APPROX_ERROR, range_context=None):
+                 approx_error: float, range_context=None):
         self.decl = decl
         self.approx_error = approx_error
         self.range_context = range_context      # the BakeContext ranges are proven in (None: the default)

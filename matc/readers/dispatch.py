@@ -34,7 +34,8 @@ def read_input(path, kind: Optional[str] = None, data: Optional[bytes] = None,
     is its content already read (by a command that had to look at it first);
     ``import_path``: more directories a source's imports are looked for in;
     ``approx_error`` and ``range_context``: how source's built-ins lowered to
-    ramps are fitted (matc.frontend.loader.load_source; None: the defaults)."""
+    ramps are fitted (passed down as they are: matc.frontend.loader.load_source
+    resolves None to the defaults)."""
     if isinstance(path, Source):
         path, data = path.name, path.read() if data is None else data
     path = os.fspath(path)
@@ -67,6 +68,5 @@ def read_input(path, kind: Optional[str] = None, data: Optional[bytes] = None,
         program, diags = from_json(text, name)
         return Input(name, kind, list(program.materials) if program else [], list(diags))
     from matc.frontend.loader import load_source
-    from matc.frontend.approximate import DEFAULT_APPROX_ERROR
-    loaded = load_source(text, name, import_path, approx_error or DEFAULT_APPROX_ERROR, range_context)
+    loaded = load_source(text, name, import_path, approx_error, range_context)
     return Input(name, kind, loaded.materials, loaded.diagnostics, loaded.imports)
