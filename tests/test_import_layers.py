@@ -136,3 +136,29 @@ def test_every_part_of_matc_is_in_a_layer():
     children = graph.find_children("matc")
     assert children - named == set(), "in no layer of pyproject.toml's contract"
     assert named - children == set(), "named in the layers but not in matc"
+
+
+def test_the_commands_the_server_and_the_build_reach_engines_and_images_through_the_run_layer():
+    """pyproject's "through-the-run-layer" contract holds for all three (issue
+    21): none of their modules imports matc.engines or matc.imageio itself;
+    what they need of them, matc.run names (matc.run.bands, matc.run.image_kinds)."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:             # Python 3.10
+        import tomli as tomllib
+    from pathlib import Path
+    root = Path(__file__).resolve().parent.parent
+    contracts = tomllib.loads((root / "pyproject.toml").read_text("utf-8"))["tool"]["importlinter"]["contracts"]
+    contract = next(c for c in contracts if c["id"] == "through-the-run-layer")
+    assert set(contract["source_modules"]) == {"matc.lsp", "matc.commands", "matc.build"}
+    assert set(contract["forbidden_modules"]) == {"matc.engines", "matc.imageio"}
+    graph = grimp.build_graph("matc", cache_dir=None)
+
+    def inside(module, package):
+        return module == package or module.startswith(package + ".")
+
+    direct = sorted(f"{importer} -> {imported}"
+                    for importer in graph.modules if any(inside(importer, s) for s in contract["source_modules"])
+                    for imported in graph.find_modules_directly_imported_by(importer)
+                    if any(inside(imported, f) for f in contract["forbidden_modules"]))
+    assert direct == []

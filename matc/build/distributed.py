@@ -57,7 +57,7 @@ _started: dict = {}             # on a worker: the engines started for recent jo
 
 def _start(job, engine: str, key: str):
     """The engine for ``job`` on this worker, started once per job."""
-    from matc.engines.bands import start_engine
+    from matc.run.bands import start_engine
     eng = _started.get(key)
     if eng is None:
         while len(_started) >= 2:       # a worker serves a few jobs at a time: keep the newest
@@ -73,7 +73,7 @@ def _the_job(job):
 
 def bake_band(job, engine: str, key: str, rows: tuple) -> tuple:
     """On a worker: (the engine's description, the pixels of ``rows``)."""
-    from matc.engines.bands import to_channels
+    from matc.run.bands import to_channels
     eng = _start(job, engine, key)
     return eng.description, to_channels(eng.band(rows), job.settings)
 
@@ -132,7 +132,7 @@ def _prepare(t: Target, root: str, client) -> _Target:
     """Compile ``t`` here and send its job to the cluster (or say why it
     cannot bake); a texture set goes to the cluster whole."""
     from matc.report import format_text
-    from matc.engines.bands import band_rows, resolve_engine
+    from matc.run.bands import band_rows, resolve_engine
     st = _Target(t)
     if t.is_set:
         st.whole = client.submit(bake_whole, t, root, os.getcwd(), pure=False)
@@ -341,7 +341,7 @@ def _write_whole(st: _Target, root: str, cluster: _Cluster) -> Made:
 def _write(st: _Target, inflight: deque, top_up, root: str, cluster: _Cluster) -> Made:
     """Write ``st``'s file from its bands at the head of ``inflight``."""
     from matc.report import format_text
-    from matc.engines.bands import bake_to_file
+    from matc.run.bands import bake_to_file
 
     def bands():
         for _ in st.bands:

@@ -375,7 +375,7 @@ def _expand_one(spec: dict, i: int, root: str, default_out: Optional[str], out_s
         else:
             sizes.append(wh)
     formats = _strings(spec, "formats", ["png"] if "gltf" in packages else ["exr"], bad, i)
-    from matc.imageio.files import KINDS
+    from matc.run.image_kinds import KINDS
     known = [ext[1:] for ext in KINDS]
     for f in formats:
         if f not in known:

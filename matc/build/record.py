@@ -52,7 +52,7 @@ def settings_key(target: Target) -> str:
 
 def bake_command(target: Target) -> str:
     """The ``matc bake`` command that writes the same file (for people)."""
-    from matc.imageio.files import pixel_type_for
+    from matc.run.image_kinds import pixel_type_for
     o = dict(target.options)
     if target.is_set:           # -o the maps' pattern, as matc.build.run passes it
         pattern = target.pattern.replace("{", "{{").replace("}", "}}").replace("{{map}}", "{map}")

@@ -28,8 +28,8 @@ class Ran:
 
 def bake_request(target: Target, root: str):
     """(BakeSettings, ContextOptions) of ``target``, paths made absolute."""
-    from matc.engines.bands import BakeSettings
-    from matc.imageio.files import pixel_type_for
+    from matc.run.bands import BakeSettings
+    from matc.run.image_kinds import pixel_type_for
     from matc.run.runs import ContextOptions
     o = dict(target.options)
     first_map = target.set_maps[0][1] if target.set_maps else target.out
@@ -113,16 +113,9 @@ def set_maps(wanted, kinds, material, side: str) -> tuple:
     ("gltf", "mtlx") for ``material`` (None: not known; it is then taken
     not to displace): matc bake's own choice (matc.backends.packages)."""
     from matc.backends.packages import with_package_maps
-    displaced = False
-    if material is not None:
-        from matc.diagnostics import MatcError
-        from matc.engines.evaluate import output_root
-        try:
-            output_root(material, "displacement", side)
-            displaced = True
-        except MatcError:
-            pass
-    return with_package_maps(tuple(wanted), [f"--{k}" for k in kinds], displaced)
+    from matc.run.set_run import displaced
+    return with_package_maps(tuple(wanted), [f"--{k}" for k in kinds],
+                             material is not None and displaced(material, side))
 
 
 def scratch_place(scratch: str) -> Callable[[str], str]:

@@ -104,8 +104,9 @@ def package_outputs(packages, materials: Sequence[str]) -> dict:
     return out
 
 
-def _displaced(material, side: str) -> bool:
-    """Whether ``material`` has a displacement output on ``side`` (a normal map can be made of it)."""
+def displaced(material, side: str) -> bool:
+    """Whether ``material`` has a displacement output on ``side`` (a normal map can be made of it;
+    matc build asks it too, for a set's maps)."""
     from matc.engines.evaluate import output_root
     try:
         output_root(material, "displacement", side)
@@ -205,7 +206,7 @@ def set_layout(pattern: Optional[str], mats: list, maps: list, packages: tuple, 
     """The files of a run (E901 for a pattern that cannot name them)."""
     from matc.backends.packages import usage, with_package_maps
     kinds = [option for option, _ in packages]
-    maps_of = {m.name: list(with_package_maps(maps, kinds, _displaced(m, side))) for m in mats}
+    maps_of = {m.name: list(with_package_maps(maps, kinds, displaced(m, side))) for m in mats}
     packaged = package_outputs(packages, [m.name for m in mats])
     if packages and pattern is None:
         raise usage("a package refers to the map files it is made of: bake them to files (-o)")
