@@ -432,7 +432,7 @@ def _sizes(spec: dict, i: int, bad) -> list[tuple[int, int]]:
 def _formats(spec: dict, i: int, packages: dict, bad) -> list[str]:
     """The file formats the target asks for (a glTF package's images are PNG)."""
     formats = _strings(spec, "formats", ["png"] if "gltf" in packages else ["exr"], bad, i)
-    from matc.imageio.files import KINDS
+    from matc.run.image_kinds import KINDS
     known = [ext[1:] for ext in KINDS]
     for f in formats:
         if f not in known:
