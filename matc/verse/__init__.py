@@ -6,8 +6,9 @@ connect_terminate on the way out); matc push, watch and pull use it.
 
 Modules: crypto (RSA-512 and the XOR stream), codec (system commands and
 the split of a datagram into commands; material commands are
-matc.backends.wire's and matc.readers.wire's), transport (handshake, packet
-ids, ACK/NAK, resend), session (material nodes and their mirrors), sync
+matc.backends.wire's and matc.readers.wire's), handshake (the connect),
+packets (ids, ACK/NAK, resend queue), transport (the socket and its send
+and receive loops), session (material nodes and their mirrors), sync
 (which fragment ids to send and the push loop), credentials (where the name
 and password come from).  Standard library only.
 """

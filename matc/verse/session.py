@@ -14,6 +14,7 @@ from matc.backends.wire import NODE_TYPE_MATERIAL
 from matc.diagnostics import Diagnostic
 from matc.ir.fragments import Fragment
 from matc.verse import codec
+from matc.verse.handshake import handshake
 from matc.verse.transport import DEFAULT_PORT, Transport, VerseError, fail
 
 MAX_NODES = 65536          # material nodes tracked at most (a hostile index is not followed further)
@@ -321,7 +322,7 @@ def connect(host: str, port: int = DEFAULT_PORT, *, user: str, password: str, ti
     E941: refused)."""
     transport = Transport(host, port, timeout=timeout)
     try:
-        transport.handshake(user, password)
+        handshake(transport, user, password)
     except BaseException:
         transport.sock.close()
         raise

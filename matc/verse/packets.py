@@ -1,0 +1,158 @@
+"""The data phase's packet bookkeeping, apart from the socket: outgoing ids,
+the command queue (a newer command with the same address replaces an older
+one), what is in flight until its ACK, the ACKs and NAKs still to send, and
+the gaps in what arrived (shared/spec/verse-session.md).  matc.verse.transport
+does the I/O and calls these.
+"""
+from __future__ import annotations
+
+import struct
+from collections import deque
+from dataclasses import dataclass
+
+from matc.verse import codec
+
+MAX_DATAGRAM = 1500
+WINDOW_BYTES = 100_000      # unacknowledged command bytes in flight, as the reference
+RESEND_AFTER = 0.6          # s without an ACK (at least; 6 round trips) before a datagram's commands go again
+ACK_REPEATS = 3
+U32 = struct.Struct(">I")
+
+
+@dataclass
+class _Sent:
+    at: float
+    commands: list            # [(address, generation, bytes)]
+    size: int
+
+
+@dataclass
+class Stats:
+    datagrams_out: int = 0
+    datagrams_in: int = 0
+    command_bytes_out: int = 0
+    resent: int = 0
+    naks_in: int = 0
+    gaps_in: int = 0
+
+
+class Packets:
+    """Ids, queue, ACK/NAK and resend state of one session."""
+
+    def __init__(self):
+        self.stats = Stats()
+        self.lossy = False                  # a gap or NAK seen: keep to the strict window
+        self.out_id = 2
+        self.in_expected = 2
+        self.seen_data = False
+        self.rtt = 0.05                     # smoothed seconds from a datagram to its ACK
+        self.queue: deque = deque()
+        self.generation: dict = {}
+        self._gen = 0
+        self.unacked: dict[int, _Sent] = {}
+        self.unacked_bytes = 0
+        self.acks: deque = deque()          # [packet id, times left to send, may wait]
+        self.naks: dict[int, tuple[float, int]] = {}
+
+    def send(self, command: bytes) -> None:
+        """Queue one command; a newer one with the same address replaces it."""
+        if len(command) > MAX_DATAGRAM - 4 - 15:
+            raise ValueError("command too long for a datagram")
+        addr = codec.address(command)
+        self._gen += 1
+        if addr is not None:
+            self.generation[addr] = self._gen
+        self.queue.append((addr, self._gen, command))
+
+    @property
+    def idle(self) -> bool:
+        """Nothing queued and nothing waiting for an ACK."""
+        return not self.queue and not self.unacked
+
+    def _current(self, addr, gen) -> bool:
+        return addr is None or self.generation.get(addr) == gen
+
+    def _numbered(self, body: bytes, carried: list, now: float) -> bytes:
+        """The next datagram (before the XOR) of ``body``, its commands
+        ``carried`` kept until it is ACKed."""
+        if not body:
+            # Never an empty datagram (receivers drop those as runts and the id
+            # looks lost): repeat the ACK of the last datagram received.
+            body = codec.ack((self.in_expected - 1) & 0xFFFFFFFF)
+        pid = self.out_id
+        self.out_id = (self.out_id + 1) & 0xFFFFFFFF or 1
+        if carried:
+            size = sum(len(c) for _, _, c in carried)
+            self.unacked[pid] = _Sent(now, carried, size)
+            self.unacked_bytes += size
+            self.stats.command_bytes_out += size
+        return U32.pack(pid) + body
+
+    def _due_naks(self, now: float) -> list[int]:
+        return [p for p, (t, _) in self.naks.items() if t <= now]
+
+    def _control_into(self, body: bytearray, now: float) -> None:
+        for item in list(self.acks)[:200]:       # 1,000 bytes of ACKs at most per datagram
+            body += codec.ack(item[0])
+            item[1] -= 1
+            item[2] = True          # its repeats ride along with later traffic
+        self.acks = deque(a for a in self.acks if a[1] > 0)
+        for pid in self._due_naks(now)[:40]:
+            _, left = self.naks[pid]
+            body += codec.nak(pid)
+            if left <= 1:
+                del self.naks[pid]
+            else:
+                self.naks[pid] = (now + 0.15, left - 1)
+
+    def _requeue(self, sent: _Sent) -> None:
+        self.unacked_bytes -= sent.size
+        for addr, gen, cmd in reversed(sent.commands):
+            if self._current(addr, gen):
+                self.queue.appendleft((addr, gen, cmd))
+
+    def _resend_stale(self, now: float) -> None:
+        after = min(max(RESEND_AFTER, 6 * self.rtt), 3.0)
+        for pid in [p for p, s in self.unacked.items() if now - s.at > after]:
+            self.stats.resent += 1
+            self._requeue(self.unacked.pop(pid))
+
+    def _count_in(self, pid: int, now: float) -> None:
+        """Datagram ``pid`` arrived (newer than any before): NAK the ids it skipped."""
+        first = not self.seen_data
+        self.seen_data = True
+        for missing in range(self.in_expected, pid):
+            # The reference server's first data datagram is id 3, not 2: a
+            # NAK for an id never sent is ignored, so ask, but it is no loss.
+            if not (first and missing == 2):
+                self.stats.gaps_in += 1
+                self.lossy = True
+            self.naks[missing] = (now, 3)
+        self.in_expected = pid + 1
+        self.naks.pop(pid, None)
+
+    def _settle(self, pid: int, events: list, now: float) -> list:
+        """Take the ACKs and NAKs among the ``events`` of datagram ``pid``;
+        the other events, and the ACK of ``pid`` queued."""
+        out = []
+        only_control = True
+        for ev in events:
+            if isinstance(ev, codec.Ack):
+                sent = self.unacked.pop(ev.packet_id, None)
+                if sent is not None:
+                    self.unacked_bytes -= sent.size
+                    self.rtt = 0.875 * self.rtt + 0.125 * (now - sent.at)
+            elif isinstance(ev, codec.Nak):
+                self.stats.naks_in += 1
+                self.lossy = True
+                sent = self.unacked.pop(ev.packet_id, None)
+                if sent is not None:
+                    self._requeue(sent)
+            else:
+                only_control = False
+                out.append(ev)
+        # A datagram of ACKs alone is acknowledged once, with whatever goes next.
+        self.acks.append([pid, 1 if only_control else ACK_REPEATS, only_control])
+        while len(self.acks) > 4096:        # a flood is not followed without bound
+            self.acks.popleft()
+        return out
