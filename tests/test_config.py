@@ -186,6 +186,8 @@ def test_compile_takes_the_import_path_too(tmp_path):
     ('\nfail-on   =  {a = 1}\n', 2, 14, "'fail-on' must be one of error, warning, note, never, not a table"),
     ('extend-exclude = 3\n', 1, 18, "'extend-exclude' must be a list of strings, not a number"),
     ('import-path = [true]\n', 1, 15, "'import-path' must be a list of strings, not one holding a boolean"),
+    # fuzz config #6343 (seed 1): a NUL in a directory name was an internal ValueError
+    ('import-path = ["lib", "a\\u0000b"]\n', 1, 15, "'import-path' holds a NUL character"),
     ('per-file-ignores = ["x"]\n', 1, 20, "'per-file-ignores' must be a table"),
     ('[per-file-ignores]\n  "*.mat" = "W401"\n', 2, 13, "must be a list of strings"),
     ('per-file-ignores = {"*.mat" = 3}\n', 1, 31, "per-file-ignores '*.mat' must be a list of strings"),

@@ -331,7 +331,10 @@ class _TableReader:
             if key in self.table:
                 got[key.replace("-", "_")] = self.strings(key)
         if "import-path" in self.table:
-            got["import_path"] = tuple(os.path.normpath(os.path.join(root, p)) for p in self.strings("import-path"))
+            dirs = self.strings("import-path")
+            if any("\0" in d for d in dirs):     # no directory's name holds one (fuzz config #6343, seed 1)
+                raise self.bad("import-path", "'import-path' holds a NUL character; no directory is named so")
+            got["import_path"] = tuple(os.path.normpath(os.path.join(root, p)) for p in dirs)
         if "approx-error" in self.table:
             try:
                 got["approx_error"] = parse_approx_error(self.table["approx-error"])
