@@ -1,4 +1,4 @@
-"""What the robustness suite and the fuzzer share: running matc in-process with
+"""What the robustness suite and the fuzzer share: running matc (cli_support) with
 captured standard streams, the promises every run must keep (exit status,
 no internal error, bounded and escaped output, no file touched but the
 output), scratch-directory snapshots, and hostile files made in a scratch
@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import io
 import os
 import re
 import stat
@@ -18,6 +17,8 @@ import subprocess
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+
+import cli_support
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -57,29 +58,6 @@ def data_bound(input_bytes: int) -> int:
     return FIXED_OUTPUT_BYTES + DATA_BYTES_PER_INPUT_BYTE * input_bytes
 
 
-class Capped(io.BytesIO):
-    """A byte stream that counts every byte written and keeps the first
-    CAPTURE_BYTES, so a run that prints gigabytes cannot exhaust memory."""
-
-    def __init__(self):
-        super().__init__()
-        self.written = 0
-
-    def write(self, b) -> int:
-        n = len(b)
-        keep = CAPTURE_BYTES - self.written
-        self.written += n
-        if keep > 0:
-            super().write(bytes(b[:keep]))
-        return n
-
-    def isatty(self) -> bool:
-        return False
-
-    def close(self) -> None:
-        """Kept open: the text wrapper closes it when dropped, before it is read."""
-
-
 @dataclass
 class Run:
     """One run of matc: status, what it printed, and any exception that escaped."""
@@ -96,10 +74,6 @@ class Run:
         return (self.out + self.err).decode("utf-8", "replace")
 
 
-def _text_stream(buf) -> io.TextIOWrapper:
-    return io.TextIOWrapper(buf, encoding="utf-8", errors="surrogateescape", write_through=True)
-
-
 def forget_sources() -> None:
     """Empty matc's cache of source texts (kept for carets), so that one run's
     file cannot leak into the next run's excerpts and memory stays flat."""
@@ -107,30 +81,22 @@ def forget_sources() -> None:
     report.forget_sources()
 
 
+def _run_of(argv, r) -> Run:
+    """A :class:`Run` of ``argv`` from what cli_support's helpers return."""
+    out, err = r.stdout or b"", r.stderr or b""
+    return Run(cli_support.argv_of(argv), r.returncode, out, err, getattr(r, "out_written", len(out)),
+               getattr(r, "err_written", len(err)), getattr(r, "escaped", None))
+
+
 def run_inprocess(argv, stdin: bytes = b"") -> Run:
-    """``matc.cli.main(argv)`` with stdin/stdout/stderr as in-memory streams."""
-    from matc.cli import main
-    run = Run([os.fsdecode(a) if isinstance(a, bytes) else a for a in argv])
-    out, err = Capped(), Capped()
-    saved = sys.stdin, sys.stdout, sys.stderr
-    sys.stdin = _text_stream(io.BytesIO(stdin))
-    sys.stdout, sys.stderr = _text_stream(out), _text_stream(err)
+    """``matc.cli.main(argv)`` in this process (cli_support.matc), in the
+    current directory, keeping CAPTURE_BYTES of each stream; an exception that
+    escapes main is the run's ``escaped``, not raised."""
     try:
-        main(list(run.argv))
-        run.status = 0                    # main always exits; returning is itself odd but not fatal
-    except SystemExit as e:
-        run.status = 0 if e.code is None else e.code
-    except Exception as e:               # noqa: BLE001 - whatever escapes is the finding
-        run.escaped = f"{type(e).__name__}: {str(e)[:300]}"
+        r = cli_support.matc(*argv, input=stdin, cwd=os.getcwd(), check=False, keep=CAPTURE_BYTES)
     finally:
-        with contextlib.suppress(Exception):
-            sys.stdout.flush()
-            sys.stderr.flush()
-        sys.stdin, sys.stdout, sys.stderr = saved
         forget_sources()
-    run.out, run.err = out.getvalue(), err.getvalue()
-    run.out_written, run.err_written = out.written, err.written
-    return run
+    return _run_of(argv, r)
 
 
 #: Seconds a forked run may take before it counts as a hang (generous: the
@@ -155,22 +121,14 @@ def run_forked(argv, stdin: bytes = b"", timeout: float = HANG_SECONDS, memory_b
 
 def _run_fresh(argv, stdin: bytes, timeout: float, memory_bytes, cwd) -> Run:
     """``python -m matc ARGV`` in a new interpreter, as a forked run reports it."""
-    def limits():
-        if memory_bytes is not None:
-            import resource
-            resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    env.pop("MATC_DEBUG", None)
-    run = Run([os.fsdecode(a) if isinstance(a, bytes) else a for a in argv])
     try:
-        p = subprocess.run([sys.executable, "-m", "matc", *argv], cwd=cwd, input=stdin, capture_output=True,
-                           timeout=timeout + 10, env=env, preexec_fn=limits if hasattr(os, "fork") else None)
+        p = cli_support.process(*argv, input=stdin, cwd=cwd or os.getcwd(), timeout=timeout + 10, check=False,
+                                memory=memory_bytes if hasattr(os, "fork") else None)
     except subprocess.TimeoutExpired:
+        run = Run(cli_support.argv_of(argv))
         run.status, run.escaped = "hang", f"hang: no result in {timeout} s (forked, then a fresh interpreter)"
         return run
-    run.status, run.out, run.err = p.returncode, p.stdout, p.stderr
-    run.out_written, run.err_written = len(p.stdout), len(p.stderr)
-    return run
+    return _run_of(argv, p)
 
 
 def _run_forked_once(argv, stdin: bytes, timeout: float, memory_bytes, cwd) -> Run:
@@ -239,22 +197,12 @@ def _now() -> float:
 
 def run_subprocess(argv, *, cwd=None, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, timeout=60,
                    preexec=None, memory_bytes: int | None = 2 << 30, env=None) -> Run:
-    """``python -m matc ARGV`` in a child (real file descriptors), with an
-    address-space limit so that a read of an endless device fails fast."""
-    def limits():
-        if memory_bytes is not None:
-            import resource
-            resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
-        if preexec is not None:
-            preexec()
-    full_env = dict(os.environ, PYTHONPATH=str(ROOT), **(env or {}))
-    full_env.pop("MATC_DEBUG", None)
-    run = Run(list(argv))
-    p = subprocess.run([sys.executable, "-m", "matc", *argv], cwd=cwd, stdin=stdin, stdout=stdout,
-                       stderr=subprocess.PIPE, timeout=timeout, env=full_env, preexec_fn=limits)
-    run.status, run.out, run.err = p.returncode, p.stdout or b"", p.stderr
-    run.out_written, run.err_written = len(run.out), len(run.err)
-    return run
+    """``python -m matc ARGV`` in a child (cli_support.process: real file
+    descriptors), with an address-space limit so that a read of an endless
+    device fails fast."""
+    p = cli_support.process(*argv, cwd=cwd or os.getcwd(), stdin=stdin, stdout=stdout, timeout=timeout,
+                            preexec=preexec, memory=memory_bytes, env=env, check=False)
+    return _run_of(argv, p)
 
 
 # --------------------------------------------------------------------------- the promises

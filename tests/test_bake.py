@@ -8,11 +8,10 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 import pytest
-from click.testing import CliRunner
 
+from cli_support import matc
 from matc.runtime import bake
 from matc.runtime.bake import BakeSettings, bake_array, bake_to_file
-from matc.cli import cli
 from matc.runtime.context import BakeContext
 from matc.diagnostics import MatcError
 from matc.frontend.loader import load_source
@@ -169,13 +168,13 @@ def files(tmp_path):
 
 
 def run(*args):
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
+    return matc(*args, text=True)
 
 
 def test_cli_bakes_with_metadata_and_is_silent_off_a_terminal(files):
     out = files / "o.exr"
     r = run("bake", str(files / "m.mat"), "-o", str(out), "--size", "16x8", "--samples", "4")
-    assert r.exit_code == 0, r.output
+    assert r.returncode == 0, r.output
     assert r.output == ""             # no progress bar when stderr is not a TTY
     spec, _ = read(out)
     assert (spec.width, spec.height) == (16, 8)
@@ -185,7 +184,7 @@ def test_cli_bakes_with_metadata_and_is_silent_off_a_terminal(files):
 
 def test_cli_missing_bitmap_names_the_fix(files):
     r = run("bake", str(files / "t.mat"), "-o", str(files / "o.png"))
-    assert r.exit_code == 1
+    assert r.returncode == 1
     assert "--bitmap 4=FILE" in r.output
     assert not (files / "o.png").exists()
     img = files / "img.exr"
@@ -195,23 +194,23 @@ def test_cli_missing_bitmap_names_the_fix(files):
     o.write_image(np.ones((2, 2, 3), np.float32))
     o.close()
     r = run("bake", str(files / "t.mat"), "-o", str(files / "o.png"), "--bitmap", f"4={img}", "--size", "4")
-    assert r.exit_code == 0, r.output
+    assert r.returncode == 0, r.output
     assert "constant" in r.output
 
 
 def test_cli_exit_codes(files):
     m = str(files / "m.mat")
-    assert run("bake", m, "-o", str(files / "o.jpg")).exit_code == 2
-    assert run("bake", m, "-o", str(files / "o.exr"), "--samples", "2").exit_code == 2
-    assert run("bake", m, "-o", str(files / "o.exr"), "--size", "x").exit_code == 2
-    assert run("bake", m, "-o", str(files / "o.exr"), "--layer", "oops").exit_code == 2
-    assert run("bake", m, "-o", str(files / "o.exr"), "--layer", "map_u=none").exit_code == 1
-    assert run("bake", m, "-o", str(files / "o.exr"), "--label", "audio").exit_code == 1
-    assert run("bake", m, "-o", str(files / "o.exr"), "--side", "back", "--label", "displacement").exit_code == 1
+    assert run("bake", m, "-o", str(files / "o.jpg")).returncode == 2
+    assert run("bake", m, "-o", str(files / "o.exr"), "--samples", "2").returncode == 2
+    assert run("bake", m, "-o", str(files / "o.exr"), "--size", "x").returncode == 2
+    assert run("bake", m, "-o", str(files / "o.exr"), "--layer", "oops").returncode == 2
+    assert run("bake", m, "-o", str(files / "o.exr"), "--layer", "map_u=none").returncode == 1
+    assert run("bake", m, "-o", str(files / "o.exr"), "--label", "audio").returncode == 1
+    assert run("bake", m, "-o", str(files / "o.exr"), "--side", "back", "--label", "displacement").returncode == 1
     r = run("bake", str(files / "two.mat"), "-o", str(files / "o.exr"))
-    assert r.exit_code == 2 and "--material" in r.output
-    assert run("bake", str(files / "two.mat"), "-m", "b", "-o", str(files / "o.exr"), "--size", "2").exit_code == 0
-    assert run("bake", str(files / "nosuch.mat"), "-o", str(files / "o.exr")).exit_code == 2
+    assert r.returncode == 2 and "--material" in r.output
+    assert run("bake", str(files / "two.mat"), "-m", "b", "-o", str(files / "o.exr"), "--size", "2").returncode == 0
+    assert run("bake", str(files / "nosuch.mat"), "-o", str(files / "o.exr")).returncode == 2
     assert not (files / "o.jpg").exists()
 
 
@@ -221,7 +220,7 @@ def test_cli_context_options(files):
     out = files / "l.exr"
     r = run("bake", str(src), "-o", str(out), "--size", "2", "--pixel-type", "float", "--light", "directional:0,0,1:1,1,1",
             "--light", "directional:0,0,1:0.5,0.5,0.5", "--layer", "color_r=0.25", "--shrink-constant", "--quiet")
-    assert r.exit_code == 0, r.output
+    assert r.returncode == 0, r.output
     assert r.output == ""
     _, px = read(out)
     assert px.shape == (1, 1, 3) and px[0, 0].tolist() == [1.75, 1.5, 1.5]

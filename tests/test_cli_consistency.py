@@ -5,30 +5,18 @@ on how an input's path was spelled."""
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import click
-import click.testing
 import pytest
 
+from cli_support import matc
 from matc.cli import cli
 from matc.commands.options import Renamed, rewrite_renamed
 
 ROOT = Path(__file__).resolve().parent.parent
 MARBLE = ROOT / "stdlib_materials" / "marble.mat"
 RED = "material red { output color(front: rgb(1, 0, 0)) output displacement(front: 0.5) }\n"
-
-
-def matc(*args, cwd=None, input: bytes | None = None):
-    env = {k: v for k, v in os.environ.items() if k != "MATC_DEBUG"}
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")])
-    r = subprocess.run([sys.executable, "-m", "matc", *map(str, args)], input=input, capture_output=True,
-                       cwd=cwd or ROOT, env=env, timeout=300)
-    assert b"Traceback" not in r.stderr, r.stderr.decode(errors="replace")
-    return r
 
 
 def _command(name: str) -> click.Command:
@@ -75,10 +63,10 @@ def test_no_option_means_two_things():
 
 def test_help_shows_only_the_new_names():
     for name, old in (("bake", "--out,"), ("preview", "--out,"), ("bench", "--json")):
-        text = click.testing.CliRunner().invoke(cli, [name, "--help"]).output
+        text = matc(name, "--help", text=True).stdout
         assert "--label" in text and old not in text, text
-    assert "--pixel-type" in click.testing.CliRunner().invoke(cli, ["bake", "--help"]).output
-    assert "--glsl-label" in click.testing.CliRunner().invoke(cli, ["compile", "--help"]).output
+    assert "--pixel-type" in matc("bake", "--help", text=True).stdout
+    assert "--glsl-label" in matc("compile", "--help", text=True).stdout
 
 
 # --------------------------------------------------------------------------- renamed options

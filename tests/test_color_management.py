@@ -13,10 +13,9 @@ import zlib
 import numpy as np
 import OpenImageIO as oiio
 import pytest
-from click.testing import CliRunner
 
+from cli_support import matc
 from matc.backends.decompile import color_text, decompile
-from matc.cli import cli
 from matc.frontend.format import format_source
 from matc.frontend.loader import load_source
 from matc.ir import fragments as ir
@@ -249,8 +248,8 @@ def test_colour_tiff_16_bit_is_srgb_encoded(tmp_path):
 
 def test_cli_bake_writes_the_colour_space(tmp_path):
     out = tmp_path / "c.png"
-    r = CliRunner().invoke(cli, ["bake", MARBLE, "-o", str(out), "--size", "4"], catch_exceptions=False)
-    assert r.exit_code == 0, r.output
+    r = matc("bake", MARBLE, "-o", str(out), "--size", "4", text=True)
+    assert r.returncode == 0, r.output
     assert "sRGB" in png_chunks(out)
 
 

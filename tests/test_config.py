@@ -2,14 +2,12 @@
 its own, and the flags that beat it (man/matc-lint.1, CONFIGURATION)."""
 from __future__ import annotations
 
-import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
+from cli_support import matc
 from matc import api
 from matc.project.config import Configs, Overrides, Settings, load_config
 from matc.diagnostics import MatcError
@@ -31,10 +29,7 @@ def write(p: Path, text: str) -> Path:
 
 
 def cli(*args, cwd=None):
-    env = {k: v for k, v in os.environ.items() if k not in ("MATC_DEBUG", "NO_COLOR", "FORCE_COLOR")}
-    env["MATC_NO_CACHE"] = "1"
-    return subprocess.run([sys.executable, "-m", "matc", *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd or ROOT, env=env, timeout=120)
+    return matc(*args, cwd=cwd, text=True, env={"NO_COLOR": None, "FORCE_COLOR": None, "MATC_NO_CACHE": "1"})
 
 
 def _assert_e902_at(cfg: Path, line: int, col: int, words: str) -> None:

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 import pytest
-from click.testing import CliRunner
 
+from cli_support import matc
 from matc.runtime import bake
 
 from matc.runtime import engines
@@ -23,7 +23,6 @@ from matc.runtime import image_files
 
 from matc.runtime import noise
 from matc.runtime.bake import BakeSettings, bake_array, bake_to_file, resolve_engine
-from matc.cli import cli
 from matc.compiler import compile_paths
 from matc.diagnostics import MatcError
 
@@ -196,7 +195,7 @@ def test_a_bitmap_past_the_texture_size_limit_bakes_with_numpy_and_says_so(tmp_p
     _, px = read(tmp_path / "p.exr")
     assert np.array_equal(bits(px), bits(bake_array(m, BakeSettings(width=300, height=300), ctx)))
     r = run("bake", str(src), "-o", str(tmp_path / "q.exr"), "--size", "300x300", "--bitmap", f"3={picture}")
-    assert r.exit_code == 0 and "matc bake: gl: the bitmap of node 3 is 20x3" in r.output, r.output
+    assert r.returncode == 0 and "matc bake: gl: the bitmap of node 3 is 20x3" in r.output, r.output
 
 
 @pytest.mark.gl
@@ -255,7 +254,7 @@ def test_a_failing_write_is_reported_and_leaves_no_file(tmp_path, monkeypatch):
 
 
 def run(*args, env=None):
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False, env=env)
+    return matc(*args, env=env, text=True)
 
 
 def test_help_and_the_unknown_engine_error_list_the_installed_engines(tmp_path):
@@ -263,11 +262,11 @@ def test_help_and_the_unknown_engine_error_list_the_installed_engines(tmp_path):
     assert installed[:2] == ["auto", "numpy"]
     assert ("gl" in installed) == (__import__("importlib").util.find_spec("moderngl") is not None)
     r = run("bake", "--help")
-    assert r.exit_code == 0
+    assert r.returncode == 0
     assert f"Installed here: {', '.join(installed)}." in " ".join(r.output.split())
     assert "[default: auto]" in r.output
     r = run("bake", str(MARBLE), "-o", str(tmp_path / "o.exr"), "--engine", "nosuch", "--size", "4")
-    assert r.exit_code == 2
+    assert r.returncode == 2
     assert f"this matc has: {', '.join(installed)}" in r.output
     assert not (tmp_path / "o.exr").exists()
 
@@ -276,18 +275,18 @@ def test_help_and_the_unknown_engine_error_list_the_installed_engines(tmp_path):
 def test_cli_default_is_auto_and_gl_float64_is_a_usage_error(tmp_path):
     out = tmp_path / "o.exr"
     r = run("bake", str(MARBLE), "-o", str(out), "--size", "8", "--precision", "float64")
-    assert r.exit_code == 0, r.output
+    assert r.returncode == 0, r.output
     assert read(out)[0].get_string_attribute("matc:engine") == "numpy"
     gl_or_skip()
     # one sample: what is chosen here is the engine (--samples auto is tested in test_samples_auto.py)
     r = run("bake", str(MARBLE), "-o", str(out), "--size", "8", "--samples", "1")
-    assert r.exit_code == 0 and r.output == ""
+    assert r.returncode == 0 and r.output == ""
     assert read(out)[0].get_string_attribute("matc:engine") == "numpy"     # too small to pay for GL
     r = run("bake", str(MARBLE), "-o", str(out), "--size", "256", "--samples", "1")
-    assert r.exit_code == 0 and r.output == ""
+    assert r.returncode == 0 and r.output == ""
     assert read(out)[0].get_string_attribute("matc:engine").startswith("gl (compute form")
     r = run("bake", str(MARBLE), "-o", str(out), "--size", "8", "--engine", "gl", "--precision", "float64")
-    assert r.exit_code == 2 and "float32" in r.output
+    assert r.returncode == 2 and "float32" in r.output
 
 
 def test_looking_for_gl_prints_nothing_when_the_driver_fails(tmp_path):

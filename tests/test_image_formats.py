@@ -8,9 +8,8 @@ import os
 import numpy as np
 import OpenImageIO as oiio
 import pytest
-from click.testing import CliRunner
 
-from matc.cli import cli
+from cli_support import matc
 from matc.diagnostics import MatcError
 from matc.frontend.loader import load_source
 from matc.runtime.bake import BakeSettings, bake_array, bake_to_file
@@ -183,7 +182,7 @@ def test_file_kinds_by_extension():
 
 
 def run(*args):
-    return CliRunner().invoke(cli, list(args), catch_exceptions=False)
+    return matc(*args, text=True)
 
 
 @pytest.mark.parametrize("out, options", [
@@ -197,19 +196,19 @@ def run(*args):
 ])
 def test_cli_refuses_nonsense_with_exit_2_and_writes_nothing(tmp_path, out, options):
     r = run("bake", MARBLE, "-o", str(tmp_path / out), "--size", "8", *options)
-    assert r.exit_code == 2 and "E901" in r.output
+    assert r.returncode == 2 and "E901" in r.output
     assert "Traceback" not in r.output and os.listdir(tmp_path) == []
 
 
 def test_cli_writes_what_the_options_ask(tmp_path):
     out = tmp_path / "h.tif"
     r = run("bake", MARBLE, "-o", str(out), "--size", "8", "--label", "displacement", "--bits", "8")
-    assert r.exit_code == 0, r.output
+    assert r.returncode == 0, r.output
     assert str(read(out)[0].format) == "uint8"
     out = tmp_path / "m.exr"
     r = run("bake", MARBLE, "-o", str(out), "--size", "16", "--mipmap", "--compression", "piz",
             "--format", "float")
-    assert r.exit_code == 0, r.output
+    assert r.returncode == 0, r.output
     spec, _, _, levels = read(out)
     assert (str(spec.format), spec.get_string_attribute("compression"), levels) == ("float", "piz", 5)
 
@@ -319,7 +318,7 @@ def test_openimageio_texture_system_reads_the_levels(tmp_path, name):
 def test_a_set_of_textures_is_written_in_bands(tmp_path):
     # a set's mip-mapped maps were held whole until the set was complete (refused above 8192² together)
     r = run("bake", MARBLE, "--map", "color", "--map", "height", "-o", str(tmp_path / "{map}.tx"), "--size", "16")
-    assert r.exit_code == 0, r.output
+    assert r.returncode == 0, r.output
     for name in ("color", "height"):
         spec, px, fmt, levels = read(tmp_path / f"{name}.tx")
         assert (fmt, spec.tile_width, levels, spec.nchannels) == ("tiff", 64, 5, 3 if name == "color" else 1)

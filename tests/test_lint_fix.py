@@ -2,13 +2,11 @@
 as the command line and the language server's code actions apply them."""
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
+import cli_support
 import matc
 from matc.project.fixes import Edit, apply_edits, fix_source, fixes_for
 
@@ -33,8 +31,7 @@ FIXED = """material m {
 
 
 def run(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "matc", *args], capture_output=True, text=True, cwd=cwd,
-                          env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=120)
+    return cli_support.matc(*args, cwd=cwd, text=True)
 
 
 def lint_of(path: str):

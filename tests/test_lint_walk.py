@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+import cli_support
 from matc import api
 from matc.project import cache as lint_cache
 from matc.project.config import Configs, Overrides
@@ -29,13 +30,13 @@ def write(p: Path, text: str = CLEAN) -> Path:
 
 
 def cli(*args, cwd, env_extra=None, merge=False):
-    env = {k: v for k, v in os.environ.items() if k not in ("MATC_DEBUG", "NO_COLOR", "FORCE_COLOR",
-                                                              "MATC_NO_CACHE", "MATC_CACHE_DIR")}
-    env["MATC_CACHE_DIR"] = str(Path(cwd) / ".matc_cache")     # the run's own, to look into
-    env.update(env_extra or {})
-    return subprocess.run([sys.executable, "-m", "matc", *map(str, args)], stdout=subprocess.PIPE,
-                          stderr=subprocess.STDOUT if merge else subprocess.PIPE, text=True, cwd=cwd, env=env,
-                          timeout=120)
+    """``matc ARGS`` in-process with a cache of the run's own in ``cwd``, to
+    look into; ``merge``: a real process with stderr on stdout, for their order."""
+    env = {"NO_COLOR": None, "FORCE_COLOR": None, "MATC_NO_CACHE": None,
+           "MATC_CACHE_DIR": str(Path(cwd) / ".matc_cache"), **(env_extra or {})}
+    if merge:
+        return cli_support.process(*args, cwd=cwd, env=env, stderr=subprocess.STDOUT, text=True)
+    return cli_support.matc(*args, cwd=cwd, env=env, text=True)
 
 
 @pytest.fixture
@@ -246,9 +247,8 @@ def test_many_files_linted_in_parallel_read_the_same_as_one_by_one(tmp_path):
 def test_a_warm_run_imports_neither_the_parser_nor_the_passes(tmp_path):
     write(tmp_path / "a.mat", WARNED)
     cli("lint", "a.mat", cwd=tmp_path)
-    r = subprocess.run([sys.executable, "-X", "importtime", "-m", "matc", "lint", "a.mat"], capture_output=True,
-                       text=True, cwd=tmp_path, timeout=120,
-                       env={**os.environ, "MATC_CACHE_DIR": str(tmp_path / ".matc_cache")})
+    r = cli_support.process("lint", "a.mat", program=(sys.executable, "-X", "importtime", "-m", "matc"),
+                            text=True, cwd=tmp_path, env={"MATC_CACHE_DIR": str(tmp_path / ".matc_cache")})
     imported = {line.rsplit("|", 1)[-1].strip() for line in r.stderr.splitlines() if line.startswith("import time:")}
     assert "matc.cli" in imported and "[W402]" in r.stdout          # the check sees real imports
     assert not {"lark", "matc.frontend.parser", "matc.passes", "hashlib"} & imported
@@ -258,11 +258,12 @@ def test_a_warm_run_imports_neither_the_parser_nor_the_passes(tmp_path):
 def test_concurrent_runs_share_the_cache(tmp_path):
     for i in range(6):
         write(tmp_path / "p" / f"m{i}.mat", WARNED)
-    env = {k: v for k, v in os.environ.items() if k not in ("MATC_DEBUG", "MATC_NO_CACHE", "MATC_CACHE_DIR")}
-    env["MATC_CACHE_DIR"] = str(tmp_path / ".matc_cache")
-    runs = [subprocess.Popen([sys.executable, "-m", "matc", "lint", "--isolated", "p"], cwd=tmp_path, env=env,
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(3)]
-    outs = [p.communicate(timeout=120) for p in runs]
+    from concurrent.futures import ThreadPoolExecutor
+    env = {"MATC_NO_CACHE": None, "MATC_CACHE_DIR": str(tmp_path / ".matc_cache")}
+    with ThreadPoolExecutor(3) as pool:          # three processes at once
+        runs = list(pool.map(lambda _: cli_support.process("lint", "--isolated", "p", cwd=tmp_path, env=env,
+                                                           text=True), range(3)))
+    outs = [(r.stdout, r.stderr) for r in runs]
     assert len({o for o, _ in outs}) == 1 and outs[0][0].count("[W402]") == 6
     assert len(entries(tmp_path / ".matc_cache")) == 6
     assert not [p for p in (tmp_path / ".matc_cache").rglob(".tmp-*")]
@@ -308,11 +309,10 @@ def test_a_payload_planted_wherever_matc_reads_a_cache_from_never_runs(tmp_path)
                 ({}, []),
                 ({"MATC_CACHE_DIR": str(shared)}, []),
                 ({"MATC_CACHE_DIR": str(shared), "MATC_NO_CACHE": "1"}, [])]
-    clean = {k: v for k, v in os.environ.items() if k not in ("MATC_NO_CACHE", "MATC_CACHE_DIR", "XDG_CACHE_HOME")}
+    clean = {"MATC_NO_CACHE": None, "MATC_CACHE_DIR": None, "XDG_CACHE_HOME": None}
     for env, flags in settings:
         for args in (["lint", *flags, "a.mat"], ["compile", "-o", "-", "a.mat"]):
-            r = subprocess.run([sys.executable, "-m", "matc", *args], capture_output=True, cwd=proj,
-                               env={**clean, **base, **env}, timeout=120)
+            r = cli_support.process(*args, cwd=proj, env={**clean, **base, **env})
             assert r.returncode == 0 and not marker.exists(), (env, args, r.stderr)
         # An entry of the lint cache replaced by the payload is a miss, not code.
         for entry in [*(xdg / "matc").rglob("*.json"), *shared.rglob("*.json")]:
@@ -441,9 +441,8 @@ def test_a_cache_folder_others_may_write_to_is_not_used(tmp_path, monkeypatch):
 def test_a_relative_xdg_cache_home_is_ignored(tmp_path, xdg):
     home, proj = tmp_path / "home", tmp_path / "proj"
     write(proj / "a.mat", WARNED)
-    env = {k: v for k, v in os.environ.items() if k not in ("MATC_NO_CACHE", "MATC_CACHE_DIR")}
-    r = subprocess.run([sys.executable, "-m", "matc", "lint", "a.mat"], capture_output=True, text=True, cwd=proj,
-                       env={**env, "HOME": str(home), "XDG_CACHE_HOME": xdg}, timeout=120)
+    r = cli_support.matc("lint", "a.mat", text=True, cwd=proj,
+                         env={"MATC_NO_CACHE": None, "MATC_CACHE_DIR": None, "HOME": str(home), "XDG_CACHE_HOME": xdg})
     assert r.returncode == 0 and "[W402]" in r.stdout, r.stderr
     assert sorted(p.name for p in proj.iterdir()) == ["a.mat"]              # nothing made in the linted tree
     assert len(entries(home / ".cache" / "matc")) == 1

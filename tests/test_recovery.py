@@ -4,12 +4,10 @@ corpus; these pin the single behaviours)."""
 from __future__ import annotations
 
 import json
-import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
+import cli_support
 import matc
 from matc.frontend.ast import Binding, ERROR_NAME, MaterialDecl, Name
 from matc.frontend.parser import parse
@@ -23,9 +21,7 @@ def codes(text: str, name: str = "t.mat"):
 
 
 def run_matc(*args, stdin: str | None = None):
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.run([sys.executable, "-m", "matc", *args], input=stdin, capture_output=True, text=True,
-                          cwd=ROOT, env=env, timeout=300)
+    return cli_support.matc(*args, input=stdin, text=True)
 
 
 # ----------------------------------------------------------------------------- lowering

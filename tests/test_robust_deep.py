@@ -1,20 +1,19 @@
 """Deep nesting and large inputs, through every construct and every stage.
 
-Each run is a real subprocess (as CI runs matc), bounded by a generous
+Each run is a real subprocess (cli_support.process: a stack overflow kills it, not pytest), bounded by a generous
 timeout that only catches hangs; nothing here asserts a duration.  What is
 asserted: a correct result or a diagnostic with a location, never an internal
 error, a traceback or a crashed interpreter."""
 from __future__ import annotations
 
 import json
-import os
 import re
-import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
+import cli_support
 from matc.limits import MAX_NESTING
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -22,10 +21,8 @@ GEO = 'geometry("map_u", "map_v", "")'
 
 
 def matc(*args, timeout=240):
-    env = {k: v for k, v in os.environ.items() if k != "MATC_DEBUG"}
-    env["PYTHONPATH"] = str(ROOT)
-    return subprocess.run([sys.executable, "-m", "matc", *map(str, args)], capture_output=True,
-                          cwd=ROOT, env=env, timeout=timeout)
+    """A real process: a stack that overflows kills it, where in-process it would kill pytest's."""
+    return cli_support.process(*args, timeout=timeout, check=False)
 
 
 def text(r) -> str:
@@ -230,9 +227,7 @@ def test_many_functions_compile_in_memory_proportional_to_the_input(tmp_path):
         size += len(lines[-1])
         i += 1
     src.write_text("".join(lines) + "material m {\n    output color(front: f1())\n}\n")
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    r = subprocess.run([sys.executable, "-c", _RSS, src, tmp_path / "o.bin"], capture_output=True,
-                       env=env, cwd=ROOT, timeout=240)
+    r = cli_support.process(src, tmp_path / "o.bin", program=(sys.executable, "-c", _RSS), timeout=240)
     status, peak_kib = map(int, r.stdout.split())
     assert status == 0, r.stderr.decode()[-500:]
     assert peak_kib < 100 * 2 * 1024 + 64 * 1024     # under 100 bytes of memory per byte of input, + start-up

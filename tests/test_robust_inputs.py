@@ -7,7 +7,6 @@ import os
 import signal
 import socket
 import stat
-import subprocess
 import sys
 import threading
 import time
@@ -15,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+import cli_support
 from matc import limits
 
 from matc.system import inputs
@@ -25,15 +25,17 @@ ROOT = Path(__file__).resolve().parent.parent
 COMMANDS = ["lint", "compile", "fmt", "import"]
 
 
-def matc(*args, cwd=None, env_extra=None, input=b"", timeout=60):
-    """Run matc; ``timeout`` only catches a hang (a FIFO read blocks forever)."""
-    env = {k: v for k, v in os.environ.items() if k not in ("MATC_DEBUG", "MATC_PATH")}
-    env["PYTHONPATH"] = str(ROOT)
-    env.update(env_extra or {})
-    argv = [sys.executable, "-m", "matc", *(os.fsencode(a) if isinstance(a, (str, Path)) else a for a in args)]
-    r = subprocess.run(argv, input=input, capture_output=True, cwd=cwd or ROOT, env=env, timeout=timeout)
+def matc(*args, cwd=None, env_extra=None, input=b"", timeout=None):
+    """``matc ARGS`` without MATC_PATH, in-process; with a ``timeout``, in a
+    real process, where a hang (a FIFO read blocks forever, an endless
+    device) fails the test instead of stopping the suite."""
+    env = {"MATC_PATH": None, **(env_extra or {})}
+    if timeout is not None:
+        r = cli_support.process(*args, input=input, cwd=cwd, env=env, timeout=timeout)
+    else:
+        r = cli_support.matc(*args, input=input, cwd=cwd, env=env)
     for stream in (r.stdout, r.stderr):
-        assert b"Traceback" not in stream and b"internal error" not in stream, r.stderr.decode(errors="replace")
+        assert b"internal error" not in stream, r.stderr.decode(errors="replace")
     return r
 
 
@@ -95,21 +97,15 @@ def test_a_process_substitution_is_read():
     rfd, wfd = os.pipe()
     os.write(wfd, b"material m { output color(front: colr(1)) }\n")
     os.close(wfd)
-    env = {k: v for k, v in os.environ.items() if k not in ("MATC_DEBUG", "MATC_PATH")}
-    env["PYTHONPATH"] = str(ROOT)
     try:
-        r = subprocess.run([sys.executable, "-m", "matc", "lint", f"/dev/fd/{rfd}"], pass_fds=(rfd,),
-                           capture_output=True, cwd=ROOT, env=env, timeout=60)
+        r = cli_support.process("lint", f"/dev/fd/{rfd}", pass_fds=(rfd,), env={"MATC_PATH": None})
     finally:
         os.close(rfd)
     assert r.returncode == 1 and b"[E106]" in r.stdout and f"/dev/fd/{rfd}:1:".encode() in r.stdout, r.stdout
 
 
 def test_a_fifo_without_a_writer_waits_and_sigint_ends_the_wait(tmp_path):
-    env = {k: v for k, v in os.environ.items() if k not in ("MATC_DEBUG", "MATC_PATH")}
-    env["PYTHONPATH"] = str(ROOT)
-    p = subprocess.Popen([sys.executable, "-m", "matc", "lint", str(_fifo(tmp_path))], cwd=ROOT, env=env,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p = cli_support.start("lint", _fifo(tmp_path), env={"MATC_PATH": None})
     try:
         time.sleep(2)
         assert p.poll() is None, "a FIFO with no writer is waited for, as cat waits"
@@ -172,7 +168,7 @@ def test_a_directory_is_refused(tmp_path, cmd):
 def test_dev_zero_is_refused(cmd):
     if not os.path.exists("/dev/zero"):
         pytest.skip("no /dev/zero")
-    r = matc(cmd, "/dev/zero")
+    r = matc(cmd, "/dev/zero", timeout=60)
     assert r.returncode == 2
     assert "character device" in one_line_e112(r)
 
@@ -184,7 +180,7 @@ def test_a_scratch_character_device_is_refused_without_being_opened(tmp_path):
     except (AttributeError, PermissionError, OSError):
         pytest.skip("cannot make device nodes here")
     for cmd in COMMANDS:
-        r = matc(cmd, node)
+        r = matc(cmd, node, timeout=60)
         assert r.returncode == 2 and "character device" in one_line_e112(r)
     assert stat.S_ISCHR(node.lstat().st_mode)      # still the node it was
 
@@ -199,7 +195,7 @@ def test_a_socket_is_refused(tmp_path):
     except OSError:
         pytest.skip("cannot bind a Unix socket here")
     try:
-        r = matc("lint", path)
+        r = matc("lint", path, timeout=60)
         assert r.returncode == 2 and "socket" in one_line_e112(r)
     finally:
         s.close()
@@ -217,7 +213,7 @@ def test_a_symlink_to_a_fifo_is_read_like_the_fifo(tmp_path):
 def test_endless_devices_are_still_refused(dev):
     if not os.path.exists(dev):
         pytest.skip(f"no {dev}")
-    r = matc("lint", dev)
+    r = matc("lint", dev, timeout=60)
     assert r.returncode == 2 and "character device" in one_line_e112(r)
 
 
@@ -230,7 +226,7 @@ def test_scene_and_bitmap_files_must_be_regular(tmp_path):
     fifo = _fifo(tmp_path)
     src = tmp_path / "a.mat"
     src.write_text("material m { output color(front: 1) }\n")
-    r = matc("lint", "--scene", fifo, src)
+    r = matc("lint", "--scene", fifo, src, timeout=60)
     assert r.returncode == 2 and b"[E702]" in r.stdout and b"FIFO" in r.stdout
     from matc.diagnostics import MatcError
     from matc.runtime.evaluate import load_image
@@ -308,10 +304,7 @@ def test_a_huge_file_needs_no_memory(tmp_path):
     huge = tmp_path / "huge.bin"
     with open(huge, "wb") as f:
         f.truncate(64 << 30)
-    code = ("import resource, sys; resource.setrlimit(resource.RLIMIT_AS, (1 << 30, 1 << 30)); "
-            "from matc.cli import main; sys.argv = ['matc', 'lint', sys.argv[1]]; main()")
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    r = subprocess.run([sys.executable, "-c", code, str(huge)], capture_output=True, env=env, timeout=60)
+    r = cli_support.process("lint", huge, memory=1 << 30, timeout=60)
     assert r.returncode == 2 and b"larger than" in r.stdout and b"MemoryError" not in r.stdout + r.stderr
 
 

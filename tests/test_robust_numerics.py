@@ -22,14 +22,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from glsl_support import require_gl
+from cli_support import matc
 from matc import limits
 from matc.backends.glsl import emit_glsl
 from matc.backends.wire import EncodeError, encode_material
-from matc.cli import cli
 from matc.runtime.bake import sample_mean
 from matc.runtime.context import BakeContext
 from matc.runtime.evaluate import evaluate
@@ -225,9 +224,9 @@ def test_bake_engine_gl_divides_like_the_evaluator(tmp_path):
         src.write_text(f'material m {{\n    k = geometry("k", "k", "k")\n    output color(front: {expr})\n}}\n')
         for engine in ("numpy", "gl"):
             out = tmp_path / f"{engine}.exr"
-            r = CliRunner().invoke(cli, ["bake", str(src), "-o", str(out), "--size", "2", "--layer", "k=1,-1,0",
-                                         "--engine", engine, "--pixel-type", "float", "-q"])
-            assert r.exit_code == 0, r.output
+            r = matc("bake", str(src), "-o", str(out), "--size", "2", "--layer", "k=1,-1,0",
+                     "--engine", engine, "--pixel-type", "float", "-q", text=True)
+            assert r.returncode == 0, r.output
             px = oiio.ImageInput.open(str(out)).read_image("float")[0, 0, :3]
             assert list(f32_bits(px)) == list(f32_bits(want)), (expr, engine, px)
 
@@ -330,8 +329,8 @@ def test_lint_names_the_ramp_rule(tmp_path):
     src = tmp_path / "r.mat"
     src.write_text('material m {\n    r = ramp(geometry("u", "v", "")) {\n        -inf: rgb(0, 0, 0)\n'
                    '        1: rgb(1, 1, 1)\n    }\n    output color(front: r)\n}\n')
-    r = CliRunner().invoke(cli, ["lint", str(src)])
-    assert r.exit_code == 1 and "E208" in r.output and "0 points" in r.output
+    r = matc("lint", str(src), text=True)
+    assert r.returncode == 1 and "E208" in r.output and "0 points" in r.output
 
 
 # --------------------------------------------------------------------------- 5. option ranges
@@ -365,9 +364,8 @@ BAD_OPTIONS = [
 @pytest.mark.parametrize("command, args", BAD_OPTIONS)
 def test_out_of_range_options_are_usage_errors(mat_file, tmp_path, command, args):
     out = ["-o", str(tmp_path / ("o.exr" if command == "bake" else "o.png"))] if command != "bench" else []
-    r = CliRunner().invoke(cli, [command, str(mat_file), *out, *args])
-    assert r.exit_code == 2, r.output
-    assert r.exception is None or isinstance(r.exception, SystemExit), repr(r.exception)
+    r = matc(command, str(mat_file), *out, *args, text=True)
+    assert r.returncode == 2, r.output
     assert "internal error" not in r.output and "Traceback" not in r.output
     errors = [line for line in r.output.splitlines() if "rror" in line]
     assert len(errors) == 1 and len(errors[0]) < 400, r.output
@@ -391,10 +389,10 @@ def test_a_supersampled_constant_infinity_stays_infinite(tmp_path, samples, engi
     src.write_text('material m {\n    output displacement(front: geometry("k", "k", "k"))\n}\n')
     out = tmp_path / "k.exr"
     big, precision = ("1e308", "float64") if engine == "numpy" else ("3e38", "float32")
-    r = CliRunner().invoke(cli, ["bake", str(src), "-o", str(out), "--label", "displacement", "--size", "4",
-                                 "--layer", f"k={big},{big},-{big}", "--precision", precision, "--samples", samples,
-                                 "--engine", engine])
-    assert r.exit_code == 0, r.output
+    r = matc("bake", str(src), "-o", str(out), "--label", "displacement", "--size", "4",
+             "--layer", f"k={big},{big},-{big}", "--precision", precision, "--samples", samples,
+             "--engine", engine, text=True)
+    assert r.returncode == 0, r.output
     assert "constant (inf)" in r.output
 
 
@@ -402,8 +400,8 @@ def test_a_supersampled_constant_infinity_stays_infinite(tmp_path, samples, engi
                                   ["--size", f"{limits.MAX_ROW_SAMPLES // 4}x1", "--samples", "4"]])
 def test_the_largest_accepted_rows_bake(mat_file, tmp_path, args):
     out = tmp_path / "o.exr"
-    r = CliRunner().invoke(cli, ["bake", str(mat_file), "-o", str(out), *args])
-    assert r.exit_code == 0, r.output
+    r = matc("bake", str(mat_file), "-o", str(out), *args, text=True)
+    assert r.returncode == 0, r.output
     assert out.exists()
 
 

@@ -2,7 +2,8 @@
 of target (regular file, symlink, character device, FIFO, directory, block
 device, socket), the mode and owner kept, temporary files that are obviously
 matc's and never left behind, broken standard streams and names that are
-not UTF-8.  Every run of matc is a real subprocess; device nodes are scratch
+not UTF-8.  Runs are in-process but for those about the process (standard
+streams, hangs, the environment at start-up); device nodes are scratch
 nodes in tmp_path (CI runs as root), never the real /dev ones."""
 from __future__ import annotations
 
@@ -18,6 +19,8 @@ from pathlib import Path
 
 import pytest
 
+import cli_support
+
 ROOT = Path(__file__).resolve().parent.parent
 MARBLE = ROOT / "stdlib_materials" / "marble.mat"
 RED = "material red { output color(front: rgb(1, 0, 0)) }\n"
@@ -25,25 +28,31 @@ UGLY = "material   red {output color(front: rgb(1,0,0))}\n"       # fmt would ch
 POSIX = pytest.mark.skipif(os.name != "posix", reason="POSIX file kinds")
 
 
-def matc(*args, cwd, stdout=subprocess.PIPE, env_extra=None, timeout=180, input=None):
-    env = {k: v for k, v in os.environ.items() if k != "MATC_DEBUG"}
-    env["PYTHONPATH"] = str(ROOT)
-    env.update(env_extra or {})
-    argv = [sys.executable, "-m", "matc", *[a if isinstance(a, bytes) else str(a) for a in args]]
-    r = subprocess.run(argv, cwd=cwd, stdout=stdout, stderr=subprocess.PIPE, env=env, timeout=timeout,
-                       input=input)
-    assert b"Traceback" not in r.stderr and b"internal error" not in r.stderr, r.stderr
+#: What a process reads once, at start-up (tempfile keeps the first
+#: temporary directory it finds; the streams' encoding is set before main).
+START_UP_ENV = ("TMPDIR", "PYTHONIOENCODING")
+
+
+def matc(*args, cwd, stdout=None, env_extra=None, timeout=None, input=None):
+    """``matc ARGS`` in-process, except where the test is about the process:
+    a hang to catch (``timeout``: a FIFO nobody reads), a standard output of
+    its own (``stdout``), an environment read at start-up (START_UP_ENV)."""
+    env = env_extra or {}
+    if timeout is not None or stdout is not None or set(env) & set(START_UP_ENV):
+        r = cli_support.process(*args, cwd=cwd, env=env, timeout=timeout or 180, input=input,
+                                stdout=subprocess.PIPE if stdout is None else stdout)
+    else:
+        r = cli_support.matc(*args, cwd=cwd, env=env, input=input)
+    assert b"internal error" not in r.stderr, r.stderr
     assert b"Exception ignored" not in r.stderr, r.stderr
     return r
 
 
 def shell(cmd: str, cwd, timeout=180):
-    """``python -m matc`` under /bin/sh, for redirections such as ``>&-``."""
-    env = {k: v for k, v in os.environ.items() if k != "MATC_DEBUG"}
-    env["PYTHONPATH"] = str(ROOT)
-    full = f"exec {shlex.quote(sys.executable)} -m matc {cmd}"
-    r = subprocess.run(["/bin/sh", "-c", full], cwd=cwd, capture_output=True, env=env, timeout=timeout)
-    assert b"Traceback" not in r.stderr and b"internal error" not in r.stderr, r.stderr
+    """``python -m matc CMD`` under /bin/sh, for redirections such as ``>&-``."""
+    r = cli_support.process(program=("/bin/sh", "-c", f"exec {shlex.quote(sys.executable)} -m matc {cmd}"),
+                            cwd=cwd, timeout=timeout)
+    assert b"internal error" not in r.stderr, r.stderr
     assert b"Exception ignored" not in r.stderr, r.stderr
     return r
 
@@ -266,12 +275,12 @@ def test_a_symlink_to_standard_output_writes_to_standard_output(tmp_path, red):
     """What -o /dev/stdout does: /dev/stdout -> /proc/self/fd/1 -> the pipe."""
     link = tmp_path / "stdout"
     link.symlink_to("/proc/self/fd/1")
-    r = matc("compile", "-t", "json", red, "-o", link, cwd=tmp_path)
+    r = matc("compile", "-t", "json", red, "-o", link, cwd=tmp_path, stdout=subprocess.PIPE)   # its own fd 1
     assert r.returncode == 0 and r.stdout.startswith(b"{"), r.stderr
     assert link.is_symlink()
     png = tmp_path / "stdout.png"
     png.symlink_to("/proc/self/fd/1")
-    r = matc("bake", red, "-o", png, "--size", "4", cwd=tmp_path)
+    r = matc("bake", red, "-o", png, "--size", "4", cwd=tmp_path, stdout=subprocess.PIPE)
     assert r.returncode == 0 and r.stdout.startswith(b"\x89PNG"), r.stderr
     assert png.is_symlink() and leftovers(tmp_path) == []
 
@@ -445,13 +454,11 @@ def test_a_closed_standard_input_is_a_read_error(workdir):
 
 @POSIX
 def test_a_broken_pipe_is_still_quiet(workdir):
-    env = {k: v for k, v in os.environ.items() if k != "MATC_DEBUG"}
-    env["PYTHONPATH"] = str(ROOT)
     big = workdir / "many.mat"
     big.write_text("".join(f"material m{i} {{ output color(front: rgb(1, 0, 0)) }}\n" for i in range(400)),
                    encoding="utf-8")
     full = f"{shlex.quote(sys.executable)} -m matc compile -t json many.mat | head -c 10 >/dev/null"
-    r = subprocess.run(["/bin/sh", "-c", full], cwd=workdir, capture_output=True, env=env, timeout=180)
+    r = cli_support.process(program=("/bin/sh", "-c", full), cwd=workdir, timeout=180)
     assert r.returncode == 0 and r.stderr == b""
 
 

@@ -13,20 +13,19 @@ import functools
 import json
 import re
 import struct
-import subprocess
 import sys
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
 from hypothesis import HealthCheck, given, settings, strategies as st
 
+import cli_support
+from cli_support import matc
 from matc.ir import fragments as ir
 from matc.backends.json_graph import SCHEMA_PATH
 from matc.readers.json_graph import from_json
 from matc.backends.wire import CMD_NODE_CREATE, fragment_create
 from matc.readers.wire import decode_stream
-from matc.cli import cli
 from matc.backends.decompile import decompile
 from matc.frontend.loader import load_source
 from matc.readers.vml import load_vml_scene
@@ -50,11 +49,8 @@ LOCATED = re.compile(r"^(?P<file>[^\n]+?):(?P<line>\d+):(?P<col>\d+): (?P<sev>er
 
 def run(*args) -> tuple[int, str, str]:
     """``matc ARGS`` in-process: (exit status, stdout, stderr)."""
-    r = CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=True)
-    if r.exception is not None and not isinstance(r.exception, SystemExit):
-        raise AssertionError(f"matc {' '.join(map(str, args))} raised "
-                             f"{type(r.exception).__name__}: {r.exception}") from r.exception
-    return r.exit_code, r.stdout, r.stderr
+    r = matc(*args, text=True)           # an exception out of main fails the test with its traceback
+    return r.returncode, r.stdout, r.stderr
 
 
 def located(stderr: str, code: str) -> list[re.Match]:
@@ -447,12 +443,8 @@ def test_bitmaps_at_the_texel_limit_cost_what_their_tiles_hold():
 
 def _limited(args, memory: int):
     """``python -m matc ARGS`` with its address space limited to ``memory`` bytes."""
-    resource = pytest.importorskip("resource")
-
-    def limit():
-        resource.setrlimit(resource.RLIMIT_AS, (memory, memory))
-    return subprocess.run([sys.executable, "-m", "matc", *map(str, args)], capture_output=True, text=True,
-                          preexec_fn=limit, timeout=120)
+    pytest.importorskip("resource")
+    return cli_support.process(*args, memory=memory, text=True, check=False)
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS as a memory bound is Linux's")

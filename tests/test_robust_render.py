@@ -6,13 +6,14 @@ from __future__ import annotations
 import json
 import os
 import re
-import subprocess
 import sys
 import unicodedata
 from pathlib import Path
 
 import pytest
 from hypothesis import given, settings, strategies as st
+
+import cli_support
 
 from matc import limits, report
 
@@ -24,13 +25,11 @@ ROOT = Path(__file__).resolve().parent.parent
 FORMAT_NAMES = list(FORMATS)
 
 
-def matc(*args, cwd=None, timeout=120):
-    env = {k: v for k, v in os.environ.items() if k not in ("MATC_DEBUG", "MATC_PATH")}
-    env["PYTHONPATH"] = str(ROOT)
-    argv = [sys.executable, "-m", "matc", *(os.fsencode(a) if isinstance(a, (str, Path)) else a for a in args)]
-    r = subprocess.run(argv, capture_output=True, cwd=cwd or ROOT, env=env, timeout=timeout)
+def matc(*args, cwd=None):
+    """``matc ARGS`` in-process without MATC_PATH (bytes arguments decode as a real argv's do)."""
+    r = cli_support.matc(*args, cwd=cwd, env={"MATC_PATH": None})
     for stream in (r.stdout, r.stderr):
-        assert b"Traceback" not in stream and b"internal error" not in stream, r.stderr.decode(errors="replace")
+        assert b"internal error" not in stream, r.stderr.decode(errors="replace")
     return r
 
 

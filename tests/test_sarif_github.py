@@ -17,6 +17,7 @@ from urllib.parse import unquote, urljoin, urlsplit
 
 import pytest
 
+from cli_support import matc
 from matc.diagnostics import CODES, Diagnostic
 from matc.ir.fragments import Span
 from matc.report import format_github
@@ -32,15 +33,6 @@ FINDINGS = ('material m {\n'
             '}\n')
 # RFC 3986: a URI reference holds only these characters, and % starts an escape.
 URI_CHARS = re.compile(r"^(?:[A-Za-z0-9\-._~!$&'()*+,;=:@/?#]|%[0-9A-F]{2})*$")
-
-
-def matc(*args, cwd, input: bytes | None = None):
-    env = {k: v for k, v in os.environ.items() if k != "MATC_DEBUG"}
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")])
-    r = subprocess.run([sys.executable, "-m", "matc", *map(str, args)], input=input, capture_output=True,
-                       cwd=cwd, env=env, timeout=120)
-    assert b"Traceback" not in r.stderr, r.stderr.decode(errors="replace")
-    return r
 
 
 @pytest.fixture
@@ -133,8 +125,7 @@ def test_uris_are_percent_encoded_and_relative_to_srcroot(project):
 def test_a_name_that_is_not_utf8_is_encoded_as_its_bytes(project):
     name = b"caf\xe9.mat"
     (project / os.fsdecode(name)).write_text(FINDINGS)
-    r = subprocess.run([sys.executable, "-m", "matc", "lint", "--format", "sarif", name], capture_output=True,
-                       cwd=project, env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=120)
+    r = matc("lint", "--format", "sarif", name, cwd=project)
     doc = json.loads(r.stdout)
     assert {a["uri"] for a in _locations(doc)} == {"caf%E9.mat"}
     _validate_schema(doc)

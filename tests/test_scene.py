@@ -5,9 +5,8 @@ from importlib import resources
 
 import jsonschema
 import pytest
-from click.testing import CliRunner
 
-from matc.cli import cli
+from cli_support import matc
 from matc.compiler import compile_paths, lint_paths
 from matc.diagnostics import MatcError
 from matc.frontend.loader import load_source
@@ -156,22 +155,22 @@ def test_compile_and_lint_accept_a_scene(files):
     assert res.program is None and any(d.code == "E700" for d in res.diagnostics)   # color_r... missing
     diags = lint_paths([str(files / "m.mat")], scene=load_scene(str(files / "ok.json")))
     assert any(d.code == "N704" for d in diags)
-    r = CliRunner().invoke(cli, ["lint", str(files / "m.mat"), "--scene", str(files / "nosuch.json")])
-    assert r.exit_code == 2
-    r = CliRunner().invoke(cli, ["compile", str(files / "m.mat"), "--scene", str(files / "ok.json"),
-                                 "-t", "json", "-o", str(files / "o.json")])
-    assert r.exit_code == 0, r.output
+    r = matc("lint", str(files / "m.mat"), "--scene", str(files / "nosuch.json"), text=True)
+    assert r.returncode == 2
+    r = matc("compile", str(files / "m.mat"), "--scene", str(files / "ok.json"),
+             "-t", "json", "-o", str(files / "o.json"), text=True)
+    assert r.returncode == 0, r.output
 
 
 def test_bake_with_a_scene(files):
     out = files / "o.exr"
-    r = CliRunner().invoke(cli, ["bake", str(files / "m.mat"), "--scene", str(files / "ok.json"), "-o", str(out),
-                                 "--size", "4", "--shrink-constant"])
-    assert r.exit_code == 0, r.output
+    r = matc("bake", str(files / "m.mat"), "--scene", str(files / "ok.json"), "-o", str(out),
+             "--size", "4", "--shrink-constant", text=True)
+    assert r.returncode == 0, r.output
     assert "N704" in r.output and "constant" in r.output       # red * light: constant on the plane
-    r = CliRunner().invoke(cli, ["bake", str(files / "m.mat"), "--scene", str(files / "ok.json"), "-o", str(out),
-                                 "--label", "displacement"])
-    assert r.exit_code == 1 and "E701" in r.output
+    r = matc("bake", str(files / "m.mat"), "--scene", str(files / "ok.json"), "-o", str(out),
+             "--label", "displacement", text=True)
+    assert r.returncode == 1 and "E701" in r.output
 
 
 def test_bake_alternative_option_overrides_the_scene(files):
@@ -182,9 +181,9 @@ def test_bake_alternative_option_overrides_the_scene(files):
     sc = files / "a.json"
     sc.write_text(json.dumps({"alternative": "a"}))
     out = files / "alt.exr"
-    r = CliRunner().invoke(cli, ["bake", str(src), "--scene", str(sc), "--alternative", "b", "--size", "1",
-                                 "--pixel-type", "float", "-o", str(out)])
-    assert r.exit_code == 0, r.output
+    r = matc("bake", str(src), "--scene", str(sc), "--alternative", "b", "--size", "1",
+             "--pixel-type", "float", "-o", str(out), text=True)
+    assert r.returncode == 0, r.output
     inp = oiio.ImageInput.open(str(out))
     px = np.asarray(inp.read_image(0, 0, 0, 3, "float"))
     inp.close()
