@@ -4,12 +4,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+import cli_support
 
 import matc
 from matc.diagnostics import MatcError
@@ -266,9 +267,7 @@ def test_gl_engine_is_refused_for_a_set():
 
 
 def cli(*args, cwd):
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "matc", "bake", *args], cwd=cwd, env=env, capture_output=True,
-                          text=True, timeout=300)
+    return cli_support.matc("bake", *args, cwd=cwd, text=True)
 
 
 @pytest.mark.slow

@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import cli_support
+
 from matc.compiler import compile_paths
 from matc.diagnostics import MatcError
 from matc.runtime import workers
@@ -178,10 +180,9 @@ def _band_workers_marked(mark: str) -> list[int]:
 def test_a_signal_to_a_bake_on_workers_leaves_no_worker_behind(tmp_path, name):
     signum = getattr(signal, name)
     mark = f"matc-test-{uuid.uuid4().hex}"
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "MATC_BAKE_PROCESSES": "2", "MATC_TEST_MARK": mark}
-    proc = subprocess.Popen([sys.executable, "-m", "matc", "bake", str(MATERIAL), "-o", "out.exr", "--size", "8192",
-                             "--samples", "1", "--engine", "numpy", "-q"], cwd=tmp_path, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    env = {"MATC_BAKE_PROCESSES": "2", "MATC_TEST_MARK": mark}
+    proc = cli_support.start("bake", MATERIAL, "-o", "out.exr", "--size", "8192", "--samples", "1", "--engine",
+                             "numpy", "-q", cwd=tmp_path, env=env)
     deadline = time.monotonic() + HANG
     while len(_band_workers_marked(mark)) < 2:
         assert proc.poll() is None, proc.communicate()

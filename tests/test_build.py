@@ -6,13 +6,14 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
 from cli_support import ROOT, matc
+import cli_support
+
 from matc.build.plan import build
 
 STD = ROOT / "stdlib_materials"
@@ -288,9 +289,7 @@ def test_a_signal_leaves_no_partial_file_a_consistent_record_and_no_process(tmp_
     signum = getattr(signal, signame)
     lib = _library(tmp_path, MANIFEST.replace('sizes = ["16", "8x4"]', 'sizes = ["512", "384", "256"]')
                    .replace('formats = ["exr", "png"]', 'formats = ["exr"]\nsamples = 16'))
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    p = subprocess.Popen([sys.executable, "-m", "matc", "build", "-j", "2"], cwd=lib, env=env,
-                         stderr=subprocess.PIPE, start_new_session=True)
+    p = cli_support.start("build", "-j", "2", cwd=lib, stdout=None, start_new_session=True)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not list((lib / "out").rglob("*.exr")):
         time.sleep(0.05)
@@ -343,9 +342,7 @@ def test_a_build_killed_outright_leaves_no_output_the_record_calls_fresh(tmp_pat
     src = lib / "materials" / "uses.mat"
     original = src.read_text()
     src.write_text(original.replace("tint(noise", "tint(0.5 * noise"))
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    p = subprocess.Popen([sys.executable, "-m", "matc", "build", "-j", "1", "-q"], cwd=lib, env=env,
-                         stderr=subprocess.DEVNULL)
+    p = cli_support.start("build", "-j", "1", "-q", cwd=lib, stdout=None, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
     uses = [k for k in before if "/uses/" in k]
     while time.monotonic() < deadline and p.poll() is None and \

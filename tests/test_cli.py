@@ -11,7 +11,6 @@ import json
 import os
 import random
 import re
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -49,11 +48,6 @@ material broken {
     output color(front: undefined_thing + 1)
 }
 """
-
-
-def matc_process(*args, program=(sys.executable, "-m", "matc"), env_extra=None, timeout=120):
-    """A real ``python -m matc`` (or ``program``) process, for what only a process shows."""
-    return cli_support.process(*args, program=program, env=env_extra, timeout=timeout)
 
 
 def err(r) -> str:
@@ -179,7 +173,7 @@ def test_exit_0_1_2(broken):
 @pytest.mark.slow
 def test_the_program_exits_0_1_2(broken):
     """The statuses as a shell sees them, from a real process."""
-    assert [matc_process(*args).returncode for args in (["compile", GRAY], ["compile", broken], ["compile"])] \
+    assert [cli_support.process(*args).returncode for args in (["compile", GRAY], ["compile", broken], ["compile"])] \
         == [0, 1, 2]
 
 
@@ -188,7 +182,7 @@ def test_the_console_script_runs():
     script = shutil.which("matc")
     if script is None:
         pytest.skip("the matc console script is not installed here")
-    r = matc_process("compile", GRAY, program=(script,), env_extra={"PYTHONPATH": str(ROOT)})
+    r = cli_support.process("compile", GRAY, program=(script,), env={"PYTHONPATH": str(ROOT)})
     assert r.returncode == 0 and r.stdout == GRAY_BYTES
 
 
@@ -309,8 +303,8 @@ def test_output_is_identical_across_hash_seeds(warned):
               "for r in (matc(*a) for a in json.loads(sys.argv[1]))]))")
     digests = []
     for seed in ("0", "1", "4242"):
-        r = matc_process(json.dumps(runs), program=(sys.executable, "-c", script),
-                         env_extra={"PYTHONHASHSEED": seed, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests")])})
+        r = cli_support.process(json.dumps(runs), program=(sys.executable, "-c", script),
+                                env={"PYTHONHASHSEED": seed, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests")])})
         assert r.returncode == 0, r.stderr.decode(errors="replace")
         digests.append(json.loads(r.stdout))
     assert all(size for size, _ in digests[0])
@@ -537,9 +531,9 @@ def test_deep_input_beyond_the_limit_is_refused_with_e109(tmp_path):
 # --------------------------------------------------------------------------- timing
 
 def test_lint_one_file_wall_time(capsys):
-    matc_process("lint", MARBLE)           # warm the page cache and the lint cache
+    cli_support.process("lint", MARBLE)           # warm the page cache and the lint cache
     t0 = time.perf_counter()
-    r = matc_process("lint", MARBLE)
+    r = cli_support.process("lint", MARBLE)
     wall = time.perf_counter() - t0
     assert r.returncode == 0
     with capsys.disabled():
@@ -556,8 +550,7 @@ def test_lint_and_compile_do_not_import_numpy_or_oiio(args):
     """Start-up time: these paths must stay free of the heavy imports.  Only
     lowering a built-in to fitted ramps (marble's fract and smoothstep) loads
     numpy, which the fitting evaluates the exact function with."""
-    r = subprocess.run([sys.executable, "-X", "importtime", "-m", "matc", *map(str, args)],
-                       capture_output=True, cwd=ROOT, timeout=120)
+    r = cli_support.process(*args, program=(sys.executable, "-X", "importtime", "-m", "matc"))
     assert r.returncode == 0, r.stderr[-2000:]
     imported = {line.rsplit("|", 1)[-1].strip().split(".")[0] for line in r.stderr.decode().splitlines()
                 if line.startswith("import time:")}

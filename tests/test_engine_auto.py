@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
 import threading
 from pathlib import Path
@@ -15,6 +14,7 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
+import cli_support
 from cli_support import matc
 from matc.runtime import bake
 
@@ -292,12 +292,10 @@ def test_cli_default_is_auto_and_gl_float64_is_a_usage_error(tmp_path):
 def test_looking_for_gl_prints_nothing_when_the_driver_fails(tmp_path):
     """A Mesa that cannot load its driver writes "libEGL warning" lines to fd 2;
     the bake still succeeds with numpy and prints nothing."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "GALLIUM_DRIVER": "nosuch", "LD_LIBRARY_PATH": "/nonexistent",
+    env = {"GALLIUM_DRIVER": "nosuch", "LD_LIBRARY_PATH": "/nonexistent",        # read as the process starts
            "__EGL_VENDOR_LIBRARY_FILENAMES": str(tmp_path / "none.json"), "MESA_LOADER_DRIVER_OVERRIDE": "nosuch"}
     out = tmp_path / "o.exr"
-    r = subprocess.run([sys.executable, "-m", "matc", "bake", str(MARBLE), "-o", str(out), "--size", "8",
-                        "--samples", "1"],
-                       capture_output=True, text=True, env=env, timeout=120)
+    r = cli_support.process("bake", MARBLE, "-o", out, "--size", "8", "--samples", "1", text=True, env=env)
     assert r.returncode == 0 and r.stdout == "" and r.stderr == "", r.stderr
     assert read(out)[0].get_string_attribute("matc:engine") == "numpy"
 

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
+import cli_support
 from glsl_support import STAGE, assert_glslang_all_ok, functions_harness, require_gl
 from matc.backends.glsl import FORMS, VERSIONS, emit_glsl
 from matc.compiler import compile_paths
@@ -431,15 +432,12 @@ def test_non_finite_classes_where_glsl_keeps_them(tmp_path, images):
 @pytest.mark.slow
 def test_cli_bake_engine_gl(tmp_path):
     require_gl()
-    import subprocess
-    import sys
     import OpenImageIO as oiio
     out = {}
     for engine in ("numpy", "gl"):
         path = tmp_path / f"{engine}.exr"
-        r = subprocess.run([sys.executable, "-m", "matc", "bake", str(ROOT / "stdlib_materials" / "wood.mat"),
-                            "--size", "48x32", "--engine", engine, "--pixel-type", "float", "-o", str(path),
-                            "--quiet"], capture_output=True, text=True)
+        r = cli_support.matc("bake", ROOT / "stdlib_materials" / "wood.mat", "--size", "48x32", "--engine", engine,
+                             "--pixel-type", "float", "-o", path, "--quiet", text=True)
         assert r.returncode == 0, r.stderr
         buf = oiio.ImageBuf(str(path))
         out[engine] = buf.get_pixels(oiio.FLOAT)

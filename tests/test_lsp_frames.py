@@ -4,16 +4,16 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import queue
 import subprocess
-import sys
 import threading
 from pathlib import Path
 
 import pytest
 
 pytest.importorskip("pygls")
+import cli_support
+
 from matc.lsp.framing import FrameReader  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -36,9 +36,8 @@ class Server:
     """`python -m matc lsp` and a thread that reads its messages."""
 
     def __init__(self, tmp_path):
-        self.proc = subprocess.Popen([sys.executable, "-m", "matc", "lsp"], stdin=subprocess.PIPE,
-                                     stdout=subprocess.PIPE, stderr=open(tmp_path / "stderr", "wb"),
-                                     env={**os.environ, "PYTHONPATH": str(ROOT)}, cwd=tmp_path)
+        self.proc = cli_support.start("lsp", stdin=subprocess.PIPE, stderr=open(tmp_path / "stderr", "wb"),
+                                      cwd=tmp_path)
         self.stderr = tmp_path / "stderr"
         self.got: queue.Queue = queue.Queue()
         threading.Thread(target=self._read, daemon=True).start()

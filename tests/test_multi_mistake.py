@@ -2,20 +2,19 @@
 independent mistakes and lists, in ``# expect: CODE LINE:COL`` comments, every
 diagnostic one ``matc lint`` run must report for it, and nothing else.
 
-One lint process checks the whole corpus (as CI would run it); each file is
+One lint run checks the whole corpus (as CI would run it); each file is
 then compared on its own, so a failure names the file and what differs.
 """
 from __future__ import annotations
 
 import json
-import os
 import re
-import subprocess
-import sys
 from collections import Counter
 from pathlib import Path
 
 import pytest
+
+import cli_support
 
 ROOT = Path(__file__).resolve().parent.parent
 CORPUS = Path(__file__).resolve().parent / "corpus" / "multi"
@@ -31,10 +30,7 @@ def expected(path: Path) -> Counter:
 
 @pytest.fixture(scope="module")
 def reported() -> dict[str, Counter]:
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    run = subprocess.run([sys.executable, "-m", "matc", "lint", "--format", "json", "--fail-on", "never",
-                          *(str(f) for f in FILES)],
-                         capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
+    run = cli_support.matc("lint", "--format", "json", "--fail-on", "never", *FILES, text=True)
     assert run.returncode == 0, run.stderr
     got: dict[str, Counter] = {}
     for d in json.loads(run.stdout)["diagnostics"]:

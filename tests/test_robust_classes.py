@@ -17,7 +17,6 @@ import re
 import signal
 import stat
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -27,6 +26,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import robust_support as rs
+import cli_support
+
 from matc.limits import MAX_NESTING, MAX_SAMPLES, MAX_TEXT_BYTES
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -343,10 +344,7 @@ BIG_BAKE = ["bake", "m.mat", "-o", "out.exr", "--size", "2048", "--samples", "16
 @pytest.mark.slow
 def test_a_bake_interrupted_while_writing_leaves_no_temporary_file(sig, tmp_path):
     (tmp_path / "m.mat").write_text((ROOT / "stdlib_materials" / "marble.mat").read_text())
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    env.pop("MATC_DEBUG", None)
-    p = subprocess.Popen([sys.executable, "-m", "matc", *BIG_BAKE], cwd=tmp_path, env=env,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    p = cli_support.start(*BIG_BAKE, cwd=tmp_path, stdout=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and p.poll() is None:
         if any(n.startswith(".out.exr") for n in os.listdir(tmp_path)):

@@ -9,12 +9,13 @@ import os
 import re
 import signal
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 
 import pytest
+
+import cli_support
 
 ROOT = Path(__file__).resolve().parent.parent
 MARBLE = ROOT / "stdlib_materials" / "marble.mat"
@@ -28,11 +29,7 @@ def temps(d: Path) -> list[str]:
 
 
 def start_big_bake(tmp_path: Path) -> subprocess.Popen:
-    env = {k: v for k, v in os.environ.items() if k != "MATC_DEBUG"}
-    env["PYTHONPATH"] = str(ROOT)
-    return subprocess.Popen([sys.executable, "-m", "matc", "bake", str(MARBLE), "-o", "out.exr",
-                             "--size", "8192", "-q"], cwd=tmp_path, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    return cli_support.start("bake", MARBLE, "-o", "out.exr", "--size", "8192", "-q", cwd=tmp_path)
 
 
 def wait_for_temp(proc: subprocess.Popen, d: Path) -> str:
@@ -78,10 +75,7 @@ def test_a_sigkill_leftover_is_obviously_matcs_and_the_next_run_removes_it(tmp_p
     proc.communicate(timeout=HANG)
     assert proc.returncode == -signal.SIGKILL
     assert temps(tmp_path) == [tmp] and (tmp_path / "out.exr").read_bytes() == earlier
-    env = {k: v for k, v in os.environ.items() if k != "MATC_DEBUG"}
-    env["PYTHONPATH"] = str(ROOT)
-    r = subprocess.run([sys.executable, "-m", "matc", "bake", str(MARBLE), "-o", "out.exr", "--size", "8", "-q"],
-                       cwd=tmp_path, env=env, capture_output=True, timeout=HANG)
+    r = cli_support.process("bake", MARBLE, "-o", "out.exr", "--size", "8", "-q", cwd=tmp_path, timeout=HANG)
     assert r.returncode == 0, r.stderr
     assert temps(tmp_path) == []
     assert (tmp_path / "out.exr").read_bytes()[:4] == b"\x76\x2f\x31\x01"
@@ -126,3 +120,19 @@ def test_an_ignored_signal_stays_ignored_during_a_write(tmp_path):
         assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
     finally:
         signal.signal(signal.SIGHUP, old)
+
+
+def test_a_signal_right_after_the_temporary_file_is_made_leaves_nothing(tmp_path, monkeypatch):
+    """CI under load: SIGINT landed after _make_temp created the file and before
+    it returned the name, so atomic_path did not know what to remove."""
+    from matc.system import atomic
+    real = atomic._make_temp
+
+    def made_then_interrupted(directory, prefix, suffix):
+        real(directory, prefix, suffix)
+        raise atomic.Interrupted(2)
+
+    monkeypatch.setattr(atomic, "_make_temp", made_then_interrupted)
+    with pytest.raises(atomic.Interrupted):
+        atomic.write_atomic(str(tmp_path / "out.json"), b"{}")
+    assert list(tmp_path.iterdir()) == []

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
+
+import cli_support
 
 ROOT = Path(__file__).resolve().parent.parent
 MARBLE = ROOT / "stdlib_materials" / "marble.mat"
@@ -22,11 +22,8 @@ def test_a_signal_mid_set_removes_every_temporary_file(tmp_path, name):
     earlier = {m: f"earlier {m}".encode() for m in ("albedo", "color")}
     for m, data in earlier.items():
         (tmp_path / f"marble_{m}.png").write_bytes(data)
-    env = {k: v for k, v in os.environ.items() if k != "MATC_DEBUG"}
-    env["PYTHONPATH"] = str(ROOT)
-    proc = subprocess.Popen([sys.executable, "-m", "matc", "bake", str(MARBLE), "--map", "albedo", "--map", "color",
-                             "-o", "{material}_{map}.png", "--size", "4096", "--samples", "1", "-q"],
-                            cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = cli_support.start("bake", MARBLE, "--map", "albedo", "--map", "color", "-o", "{material}_{map}.png",
+                             "--size", "4096", "--samples", "1", "-q", cwd=tmp_path)
     deadline = time.monotonic() + HANG
     while not any(".matc-tmp-" in p.name for p in tmp_path.iterdir()):
         assert proc.poll() is None, proc.communicate()

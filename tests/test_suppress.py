@@ -2,10 +2,9 @@
 (man/matc-lint.1, SUPPRESSION)."""
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
+
+from cli_support import matc
 
 from matc import api
 from matc.project.suppress import find_suppressions
@@ -87,9 +86,8 @@ def test_a_suppressed_code_that_the_configuration_also_ignores_is_used(tmp_path)
 
 
 def test_suppression_in_standard_input(tmp_path):
-    env = {k: v for k, v in os.environ.items() if k != "MATC_DEBUG"}
-    r = subprocess.run([sys.executable, "-m", "matc", "lint", "--isolated", "-"], capture_output=True, text=True,
-                       input=material(TYPO + "  # matc: ignore[W402]", UNUSED), cwd=tmp_path, env=env, timeout=120)
+    r = matc("lint", "--isolated", "-", input=material(TYPO + "  # matc: ignore[W402]", UNUSED), cwd=tmp_path,
+             text=True)
     assert r.returncode == 0 and "[W401]" in r.stdout and "W402" not in r.stdout, r.stdout
 
 
@@ -97,13 +95,10 @@ def test_statistics_counts_each_code(tmp_path):
     for name in ("a.mat", "b.mat"):
         (tmp_path / name).write_text(material(TYPO, UNUSED), encoding="utf-8")
     (tmp_path / "c.mat").write_text(material(TYPO), encoding="utf-8")
-    env = {k: v for k, v in os.environ.items() if k != "MATC_DEBUG"}
-    env["MATC_NO_CACHE"] = "1"
-    r = subprocess.run([sys.executable, "-m", "matc", "lint", "--isolated", "--statistics", "a.mat", "b.mat",
-                        "c.mat"], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=120)
+    env = {"MATC_NO_CACHE": "1"}
+    r = matc("lint", "--isolated", "--statistics", "a.mat", "b.mat", "c.mat", text=True, cwd=tmp_path, env=env)
     assert r.returncode == 0, r.stderr
     assert r.stdout == "3\tW402\tlayer-name-typo\n2\tW401\tunused-binding\n"
     assert r.stderr == "matc lint: 5 warnings in 3 files\n"
-    r = subprocess.run([sys.executable, "-m", "matc", "lint", "--statistics", "-f", "json", "a.mat"],
-                       capture_output=True, text=True, cwd=tmp_path, env=env, timeout=120)
+    r = matc("lint", "--statistics", "-f", "json", "a.mat", text=True, cwd=tmp_path, env=env)
     assert r.returncode == 2 and "--statistics" in r.stderr

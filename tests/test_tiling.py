@@ -4,13 +4,12 @@ by matc.runtime.noise) and the seam of the baked textures."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from cli_support import matc
 from matc import api
 from matc.compiler import compile_paths
 from matc.passes.tiling import Affine, analyse_tiling, shape_kind
@@ -278,12 +277,10 @@ def test_bake_tileable_writes_the_setting_and_warns_where_it_cannot(tmp_path):
     src.write_text(_mat("    r = ramp(uv, channel: red) {\n        0: rgb(0, 0, 0)\n        1: rgb(1, 1, 1)\n    }\n"
                         "    output color(front: r * noise(perlin, uv * 4))"))
     out = tmp_path / "r.exr"
-    r = subprocess.run([sys.executable, "-m", "matc", "bake", str(src), "--tileable", "--size", "16", "-q",
-                        "--engine", "numpy", "-o", str(out)], capture_output=True, text=True, cwd=ROOT)
+    r = matc("bake", src, "--tileable", "--size", "16", "-q", "--engine", "numpy", "-o", out, text=True)
     assert r.returncode == 0, r.stderr
     assert "[W720]" in r.stderr and "ramp 'r'" in r.stderr and "Traceback" not in r.stderr
     import OpenImageIO as oiio
     spec = oiio.ImageInput.open(str(out)).spec()
     assert json.loads(spec.getattribute("matc:settings"))["tileable"] is True
-    assert "--tileable" in subprocess.run([sys.executable, "-m", "matc", "bake", "--help"], capture_output=True,
-                                          text=True, cwd=ROOT).stdout
+    assert "--tileable" in matc("bake", "--help", text=True).stdout
