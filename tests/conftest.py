@@ -1,4 +1,8 @@
-"""The suite's own lint cache: lint runs in tests (in-process and in child
+"""What every test shares: the runners of the ``matc`` command (fixtures
+``matc_inprocess``, ``matc_subprocess``, ``matc_start``: cli_support's, the
+only ways tests run it), ``material`` and ``codes``, and the set-up below.
+
+The suite's own lint cache: lint runs in tests (in-process and in child
 processes, which inherit the environment) keep their cache in a temporary
 folder, never in the user's cache directory.  Each pytest-xdist worker has a
 folder of its own: a worker inherits the environment of the process that
@@ -32,16 +36,46 @@ for _name, _handler in (("SIGINT", signal.default_int_handler), ("SIGHUP", lambd
         signal.signal(getattr(signal, _name), _handler)
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def matc_inprocess():
     """``matc_inprocess(*args, input=, cwd=, env=, text=)``: ``matc.cli.main``
     in this process (cli_support.matc), the fast way to run a command."""
     return cli_support.matc
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def matc_subprocess():
     """``matc_subprocess(*args, input=, cwd=, env=, program=, timeout=, text=)``:
     a real ``python -m matc`` process (cli_support.process), for signals,
     streams, exit statuses and the console script."""
     return cli_support.process
+
+
+@pytest.fixture(scope="session")
+def matc_start():
+    """``matc_start(*args, cwd=, env=, stdin=, stdout=, stderr=)``: the process
+    matc_subprocess runs, started and not waited for (a ``subprocess.Popen``),
+    for a test that signals it or talks to it (cli_support.start)."""
+    return cli_support.start
+
+
+@pytest.fixture(scope="session")          # a function: hypothesis tests may take it too
+def material():
+    """``material(source, name="m.mat", warnings=False)``: the first material
+    of the ``.mat`` text ``source`` as the front end lowers it (no passes), with
+    no diagnostics (``warnings=True`` allows all but errors)."""
+    from matc.frontend.loader import load_source
+
+    def first(source: str, name: str = "m.mat", warnings: bool = False):
+        r = load_source(source, name)
+        unwanted = [d for d in r.diagnostics if not warnings or d.code.startswith("E")]
+        assert not unwanted, [f"{d.code} {d.message}" for d in unwanted]
+        return r.materials[0]
+    return first
+
+
+@pytest.fixture(scope="session")
+def codes():
+    """``codes(x)``: the diagnostic codes, in order, of ``x``: a result with
+    ``.diagnostics`` or the diagnostics themselves."""
+    return lambda x: [d.code for d in getattr(x, "diagnostics", x)]

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from matc.frontend.loader import load_source
 from matc.runtime import bake
 from matc.runtime.bake import BakeSettings, bake_array
 
@@ -19,17 +18,11 @@ SOURCE = '''material m {
 '''
 
 
-def material():
-    r = load_source(SOURCE, "m.mat")
-    assert not r.diagnostics
-    return r.materials[0]
-
-
 @pytest.mark.parametrize("output,side,samples,precision", [
     ("color", "front", 1, "float32"), ("color", "front", 4, "float32"), ("color", "back", 9, "float64"),
     ("displacement", "front", 4, "float32")])
-def test_tiles_give_the_pixels_of_one_evaluation(monkeypatch, output, side, samples, precision):
-    m = material()
+def test_tiles_give_the_pixels_of_one_evaluation(monkeypatch, output, side, samples, precision, material):
+    m = material(SOURCE)
     s = BakeSettings(width=37, height=5, samples=samples, output=output, side=side, precision=precision)
     whole = bake_array(m, s)            # 37 x samples points a row: one evaluation per band
     calls = []

@@ -9,7 +9,6 @@ import threading
 import pytest
 
 from matc.diagnostics import MatcError
-from matc.frontend.loader import load_source
 from matc.runtime import bake
 from matc.runtime.bake import BakeSettings, bake_array, bake_to_file, metadata
 from matc.runtime.context import BakeContext
@@ -21,12 +20,6 @@ SOURCE = '''material m {
     output color(front: c * light(direct_and_ambient))
 }
 '''
-
-
-def material():
-    r = load_source(SOURCE, "m.mat")
-    assert not r.diagnostics
-    return r.materials[0]
 
 
 def writer_threads():
@@ -46,8 +39,8 @@ def serial_file(path, m, settings, kind, engine):
 
 
 @pytest.mark.parametrize("ext", ["exr", "png"])
-def test_the_file_holds_the_bytes_of_a_serial_write(tmp_path, ext):
-    m = material()
+def test_the_file_holds_the_bytes_of_a_serial_write(tmp_path, ext, material):
+    m = material(SOURCE)
     s = BakeSettings(width=40, height=30, engine="numpy")
     out = tmp_path / f"behind.{ext}"
     r = bake_to_file(m, s, str(out), band_points=40 * 2)        # 15 bands of 2 rows through the queue
@@ -55,7 +48,7 @@ def test_the_file_holds_the_bytes_of_a_serial_write(tmp_path, ext):
     assert writer_threads() == []
 
 
-def test_a_write_error_on_the_writer_thread_reaches_the_caller(tmp_path, monkeypatch):
+def test_a_write_error_on_the_writer_thread_reaches_the_caller(tmp_path, monkeypatch, material):
     real = ImageWriter.write
     on = []
 
@@ -67,13 +60,13 @@ def test_a_write_error_on_the_writer_thread_reaches_the_caller(tmp_path, monkeyp
 
     monkeypatch.setattr(ImageWriter, "write", failing)
     with pytest.raises(MatcError) as e:
-        bake_to_file(material(), BakeSettings(width=8, height=16), str(tmp_path / "m.exr"), band_points=8)
+        bake_to_file(material(SOURCE), BakeSettings(width=8, height=16), str(tmp_path / "m.exr"), band_points=8)
     assert e.value.diagnostics[0].message == "no space left on the device"
     assert set(on) == {"matc-write"}
     assert os.listdir(tmp_path) == [] and writer_threads() == []
 
 
-def test_an_interrupted_bake_stops_the_writer_and_leaves_no_file(tmp_path):
+def test_an_interrupted_bake_stops_the_writer_and_leaves_no_file(tmp_path, material):
     calls = []
 
     def interrupted(m, settings, context, rows):
@@ -85,16 +78,16 @@ def test_an_interrupted_bake_stops_the_writer_and_leaves_no_file(tmp_path):
     bake.ENGINES["interrupted"] = interrupted
     try:
         with pytest.raises(KeyboardInterrupt):
-            bake_to_file(material(), BakeSettings(width=8, height=16, engine="interrupted"),
+            bake_to_file(material(SOURCE), BakeSettings(width=8, height=16, engine="interrupted"),
                          str(tmp_path / "m.png"), band_points=8)
     finally:
         del bake.ENGINES["interrupted"]
     assert os.listdir(tmp_path) == [] and writer_threads() == []
 
 
-def test_progress_is_told_on_the_calling_thread_after_each_band(tmp_path):
+def test_progress_is_told_on_the_calling_thread_after_each_band(tmp_path, material):
     seen = []
-    bake_to_file(material(), BakeSettings(width=8, height=10), str(tmp_path / "m.exr"), band_points=8 * 4,
+    bake_to_file(material(SOURCE), BakeSettings(width=8, height=10), str(tmp_path / "m.exr"), band_points=8 * 4,
                  progress=lambda done, total: seen.append((done, total, threading.current_thread().name)))
     me = threading.current_thread().name
     assert seen == [(4, 10, me), (8, 10, me), (10, 10, me)]

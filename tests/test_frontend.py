@@ -20,10 +20,6 @@ def lower(src, path="t.mat"):
     return r.materials, r.diagnostics
 
 
-def codes(diags):
-    return [d.code for d in diags]
-
-
 def test_bindings_are_declarations_order_does_not_matter():
     a, _ = lower("material m { output color(x) x = y * 2 y = view() }")
     b, _ = lower("material m { y = view() x = y * 2 output color(x) }")
@@ -55,7 +51,7 @@ def test_import_from_stdlib_dir(tmp_path, monkeypatch):
     assert diags == []
 
 
-def test_unused_import_is_a_warning(tmp_path):
+def test_unused_import_is_a_warning(tmp_path, codes):
     (tmp_path / "h.mat").write_text("fn double(x) = x * 2\n")
     src = tmp_path / "a.mat"
     _, diags = lower('import "h.mat"\nmaterial m { output color(1) }\n', str(src))

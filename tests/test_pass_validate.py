@@ -22,10 +22,6 @@ def mat(frags, **kw):
     return Material("t", base, span=span(1), **kw)
 
 
-def codes(material):
-    return [d.code for d in validate(material)]
-
-
 def one(material, code):
     ds = [d for d in validate(material) if d.code == code]
     assert len(ds) == 1, validate(material)
@@ -45,9 +41,9 @@ def test_enum_of_the_wrong_enumeration_is_a_bad_field():
     assert "RampType" in d.message
 
 
-def test_ramp_point_limits():
+def test_ramp_point_limits(codes):
     pts = tuple(RampPoint(float(i), 0.0, 0.0, 0.0) for i in range(ir.RAMP_MAX_POINTS + 1))
-    assert codes(mat({1: Ramp(mapping=100, points=pts[:-1])})) == []
+    assert codes(validate(mat({1: Ramp(mapping=100, points=pts[:-1])}))) == []
     assert "47 points" in one(mat({1: Ramp(mapping=100, points=pts)}), "E204").message
 
 
@@ -62,7 +58,7 @@ def test_too_many_fragments():
 
 
 @pytest.mark.parametrize("junk", [None, "x", 1.5, [1], (), object()])
-def test_garbage_in_any_field_is_reported_never_raised(junk):
+def test_garbage_in_any_field_is_reported_never_raised(junk, codes):
     bases = [Color(0.0, 0.0, 0.0), Light(LightType.DIRECT)] + [
         cls() for t, cls in ir.FRAGMENT_CLASSES.items() if t not in (ir.FragmentType.COLOR, ir.FragmentType.LIGHT)]
     for base in bases:
@@ -70,7 +66,7 @@ def test_garbage_in_any_field_is_reported_never_raised(junk):
             frag = dataclasses.replace(base, **{wf.name: junk})
             ds = validate(mat({1: frag}))
             assert all(d.code in CODES for d in ds)
-    assert codes(Material("t", {1: "not a fragment", 2: Output()})) == ["E200"]
+    assert codes(validate(Material("t", {1: "not a fragment", 2: Output()}))) == ["E200"]
 
 
 def test_a_link_to_an_output_is_an_error():

@@ -7,9 +7,9 @@ import jsonschema
 import pytest
 
 from cli_support import matc
+import robust_support as rs
 from matc.compiler import compile_paths, lint_paths
 from matc.diagnostics import MatcError
-from matc.frontend.loader import load_source
 from matc.ir.fragments import Alternative, Color, Material, Output, Texture
 from matc.readers.scene import apply_scene, load_scene, parse_scene
 
@@ -35,12 +35,6 @@ FULL = {
     "normal": [0, 0, 1], "view": [0, 0, 1], "up": [0, 1, 0],
     "time": 1.5, "animations": {"pulse": 0.25},
 }
-
-
-def material():
-    r = load_source(SRC, "t.mat")
-    assert not r.diagnostics
-    return r.materials[0]
 
 
 def kinds(m):
@@ -91,8 +85,8 @@ def test_load_scene_reports_unreadable_and_non_json(tmp_path):
     assert "not JSON" in e.value.diagnostics[0].message
 
 
-def test_outputs_and_sides_are_dropped_and_reported():
-    m, diags = apply_scene(material(), parse_scene({"outputs": {"color": ["front"]}}))
+def test_outputs_and_sides_are_dropped_and_reported(material):
+    m, diags = apply_scene(material(SRC, "t.mat"), parse_scene({"outputs": {"color": ["front"]}}))
     assert [o.label for _, o in m.outputs()] == ["color"]
     out = m.outputs()[0][1]
     assert out.back is None and out.front is not None
@@ -102,19 +96,19 @@ def test_outputs_and_sides_are_dropped_and_reported():
     assert "dropped output 'displacement'" in text and "dropped the back" in text
 
 
-def test_auto_alternative_takes_b_when_the_scene_lacks_a_bitmap():
-    m, diags = apply_scene(material(), parse_scene({"outputs": ["color"], "bitmaps": [],
+def test_auto_alternative_takes_b_when_the_scene_lacks_a_bitmap(material):
+    m, diags = apply_scene(material(SRC, "t.mat"), parse_scene({"outputs": ["color"], "bitmaps": [],
                                                     "layers": ["map_u", "map_v", "color_r", "color_g",
                                                                "color_b"]}))
     assert "Texture" not in kinds(m) and "Alternative" not in kinds(m)
     assert any("takes path B" in d.message for d in diags)
     assert not [d for d in diags if d.code == "E700"]
-    m, diags = apply_scene(material(), parse_scene({"outputs": ["color"], "bitmaps": [4]}))
+    m, diags = apply_scene(material(SRC, "t.mat"), parse_scene({"outputs": ["color"], "bitmaps": [4]}))
     assert "Texture" in kinds(m) and any("takes path A" in d.message for d in diags)
 
 
-def test_explicit_choice_by_binding_name_and_missing_layers():
-    m, diags = apply_scene(material(), parse_scene({"alternatives": {"a": "b"}, "layers": ["map_u"]}))
+def test_explicit_choice_by_binding_name_and_missing_layers(material):
+    m, diags = apply_scene(material(SRC, "t.mat"), parse_scene({"alternatives": {"a": "b"}, "layers": ["map_u"]}))
     assert "Texture" not in kinds(m)
     missing = sorted(d.message.split("'")[3] for d in diags if d.code == "E700")
     assert missing == ["color_b", "color_g", "color_r", "map_v"]
@@ -188,3 +182,15 @@ def test_bake_alternative_option_overrides_the_scene(files):
     px = np.asarray(inp.read_image(0, 0, 0, 3, "float"))
     inp.close()
     assert px.reshape(-1).tolist() == [2.0, 2.0, 2.0]
+
+
+def test_a_scene_bitmap_path_with_a_nul_is_e703(tmp_path):
+    """fuzz seed 400, scene #1388: a bitmap path holding NUL reached os.stat."""
+    import json
+    (tmp_path / "m.mat").write_text('material m {\n    output color(front: texture(7, geometry("map_u", "map_v", "")))\n}\n')
+    (tmp_path / "scene.json").write_text(json.dumps({"version": 1, "bitmaps": {"7": "a\u0000b\u001b[2J.png"}}))
+    r = rs.run_forked(["preview", "m.mat", "-o", "p.png", "--size", "4", "--scene", "scene.json"], cwd=tmp_path,
+                      timeout=120)
+    assert r.status in (1, 2) and "E703" in r.text and "NUL" in r.text, r.text
+    assert "internal error" not in r.text and "\x1b" not in r.text
+    assert not (tmp_path / "p.png").exists()

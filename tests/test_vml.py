@@ -24,10 +24,6 @@ def load(text: str | bytes, name="t.vml"):
     return load_vml_scene(data, name)
 
 
-def codes(res) -> list[str]:
-    return sorted(d.code for d in res.diagnostics)
-
-
 def mat(body: str, extra: str = "", name="m") -> str:
     return (f'<?xml version="1.0"?>\n<vml version="1.0">\n{extra}'
             f'<node-material id="n3" name="{name}">\n<fragments>\n{body}</fragments>\n</node-material>\n</vml>\n')
@@ -79,10 +75,10 @@ def test_texturequad_keeps_the_bitmap():
     assert arr.shape == (1, 8, 8) and arr[0, 0, 4] == 1.0
 
 
-def test_latin1_without_declaration_is_read_with_a_warning():
+def test_latin1_without_declaration_is_read_with_a_warning(codes):
     res = load(mat('<fragment-output id="f0"><label>color</label></fragment-output>\n',
                    name="caf\xe9").encode("latin-1"))
-    assert codes(res) == ["W609"]
+    assert sorted(codes(res)) == ["W609"]
     assert res.materials[0].name == "café"
 
 
@@ -218,16 +214,16 @@ def test_dead_fragments_are_reported_by_lint_at_their_element(tmp_path):
     assert [(d.code, d.span.line) for d in diags if d.code == "W400"] == [("W400", 7)]
 
 
-def test_enum_spellings():
+def test_enum_spellings(codes):
     body = "".join(f'<fragment-blender id="f{i}"><type>{t}</type><data_a>f9</data_a></fragment-blender>\n'
                    for i, t in enumerate(["VN_M_BLEND_MULTIPLY", "M_BLEND_SUBTRACT", "divide", "1"], 1))
     res = load(mat(body + '<fragment-color id="f9"><color>0 0 0</color></fragment-color>'))
-    assert codes(res) == []
+    assert sorted(codes(res)) == []
     types = [res.materials[0].fragments[i].type for i in (1, 2, 3, 4)]
     assert types == [ir.BlendType.MULTIPLY, ir.BlendType.SUBTRACT, ir.BlendType.DIVIDE, ir.BlendType.ADD]
 
 
-def test_ramp_matrix_clamp_volume_and_split_channels():
+def test_ramp_matrix_clamp_volume_and_split_channels(codes):
     body = """<fragment-ramp id="f1"><type>VN_M_RAMP_SMOOTH</type><channel>VN_M_RAMP_GREEN</channel>
 <mapping>f2</mapping><ramp><ramppoint pos="0">0 0 0</ramppoint><ramppoint pos="1.0">1 0.5 0.25</ramppoint></ramp>
 </fragment-ramp>
@@ -239,7 +235,7 @@ def test_ramp_matrix_clamp_volume_and_split_channels():
 <layer_b>color_b</layer_b><filtered>0</filtered><mapping>f2</mapping></fragment-texture>
 """
     res = load(mat(body))
-    assert codes(res) == ["W611"]                        # n40 is not in the file
+    assert sorted(codes(res)) == ["W611"]                        # n40 is not in the file
     fr = res.materials[0].fragments
     assert fr[1].type == ir.RampType.SMOOTH and fr[1].channel == ir.RampChannel.GREEN
     assert fr[1].points[1] == ir.RampPoint(1.0, 1.0, 0.5, 0.25)
@@ -249,21 +245,21 @@ def test_ramp_matrix_clamp_volume_and_split_channels():
     assert fr[6].bitmap == 40 and fr[6].filtered is False
 
 
-def test_wrong_vector_lengths_and_bad_ids():
+def test_wrong_vector_lengths_and_bad_ids(codes):
     body = ('<fragment-color id="f1"><color>1 2</color></fragment-color>\n'
             '<fragment-matrix id="f2"><matrix>1 2 3</matrix></fragment-matrix>\n'
             '<fragment-view id="zz"/>\n<fragment-view id="f70000"/>\n')
     res = load(mat(body))
-    assert codes(res).count("E601") == 2 and codes(res).count("E608") == 2
+    assert sorted(codes(res)).count("E601") == 2 and sorted(codes(res)).count("E608") == 2
     fr = res.materials[0].fragments
     assert fr[1].rgb == (0.0, 0.0, 0.0) and fr[2].matrix == ir.IDENTITY16
 
 
-def test_truncated_xml_keeps_the_complete_materials():
+def test_truncated_xml_keeps_the_complete_materials(codes):
     two = (mat('<fragment-output id="f0"><label>color</label></fragment-output>\n', name="first")
            .replace("</vml>\n", "") + '<node-material id="n4" name="second"><fragments><fragment-view id="f1"/>')
     res = load(two)
-    assert "E600" in codes(res)
+    assert "E600" in sorted(codes(res))
     assert [m.name for m in res.materials] == ["first"]
     e600 = next(d for d in res.diagnostics if d.code == "E600")
     assert e600.notes and "n4" in e600.notes[0].message
@@ -339,11 +335,11 @@ def test_cli_lint_and_compile_accept_vml(tmp_path):
     assert f"{p}:25:" in r.stdout and "Traceback" not in r.stdout + r.stderr
 
 
-def test_fields_without_an_ir_default_get_the_language_default():
+def test_fields_without_an_ir_default_get_the_language_default(codes):
     res = load(mat('<fragment-light id="f1"/>\n<fragment-color id="f2"/>\n'))
     fr = res.materials[0].fragments
     assert fr[1].type == ir.LightType.DIRECT_AND_AMBIENT and fr[2].rgb == (0.0, 0.0, 0.0)
-    assert codes(res) == ["W605", "W605", "W605"]
+    assert sorted(codes(res)) == ["W605", "W605", "W605"]
 
 
 # --------------------------------------------------------------------------- matc import checks the graph

@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from matc.backends.wire import encode_material, encode_program, wire_ids
-from matc.readers.wire import DecodeResult, decode_stream
+from matc.readers.wire import decode_stream
 from matc.diagnostics import Severity
 from matc.ir.fragments import Color, Material, Output, Span, View, fragment_key, relink
 from strategies import materials, programs
@@ -32,10 +32,6 @@ def create(node: int, frag: int, ftype: int, fields: str = "") -> bytes:
 
 def VIEW(node=1, frag=1):
     return create(node, frag, 5)
-
-
-def codes(res: DecodeResult) -> list[str]:
-    return [d.code for d in res.diagnostics]
 
 
 def keyed(m: Material) -> dict:
@@ -71,7 +67,7 @@ def test_big_endian_order():
     assert m.fragments[1].red == struct.unpack(">d", h("00000000 3ff00000"))[0]
 
 
-def test_unknown_real64_order_is_a_diagnostic():
+def test_unknown_real64_order_is_a_diagnostic(codes):
     res = decode_stream(b"", real64_order="middle")
     assert codes(res) == ["E901"] and res.materials == ()
 
@@ -117,7 +113,7 @@ def test_truncation_at_every_length_is_reported_and_keeps_earlier_commands():
         assert len(frags) == (0 if n < 39 else 1 if n < len(data) else 2)
 
 
-def test_truncated_string_is_e500():
+def test_truncated_string_is_e500(codes):
     res = decode_stream(create(1, 1, 13, "616263"))     # animation label without its NUL
     assert codes(res) == ["E500"] and "animation.label" in res.diagnostics[0].message
 
@@ -130,7 +126,7 @@ def test_destroy_removes_the_fragment():
     assert list(m.fragments) == [2]
 
 
-def test_destroy_of_missing_fragment_is_a_note():
+def test_destroy_of_missing_fragment_is_a_note(codes):
     res = decode_stream(VIEW(frag=1) + create(1, 9, 16))
     assert codes(res) == ["E502"] and res.diagnostics[0].level == Severity.NOTE
     assert list(res.materials[0].fragments) == [1]
@@ -161,7 +157,7 @@ def test_explicit_id_more_than_32_past_the_table_is_server_chosen():
     assert list(m.fragments) == [0, 32]
 
 
-def test_table_full_is_reported():
+def test_table_full_is_reported(codes):
     # Fill every slot 0..0xFFFE with server-chosen ids, then ask for one more.
     data = VIEW(frag=0xFFFF) * 0xFFFF + VIEW(frag=0xFFFF)
     res = decode_stream(data)
@@ -169,7 +165,7 @@ def test_table_full_is_reported():
     assert len(res.materials[0].fragments) == 0xFFFF
 
 
-def test_node_create_declares_material_nodes_and_skips_others():
+def test_node_create_declares_material_nodes_and_skips_others(codes):
     data = (h("0a 00000007 02 00") + h("0a 00000008 00 00")
             + VIEW(node=8) + VIEW(node=9) + h("0a 00000007 02 00"))
     res = decode_stream(data)
@@ -189,7 +185,7 @@ def test_materials_come_in_first_seen_order_with_fragments_by_id():
     assert list(res.materials[0].fragments) == [1, 3]
 
 
-def test_sixteen_character_name_desyncs_exactly_like_the_reference():
+def test_sixteen_character_name_desyncs_exactly_like_the_reference(codes):
     # output "abcdefghijklmnop" (16 chars), front 1, back 0xFFFF
     data = create(1, 1, 15, "6162636465666768696a6b6c6d6e6f70 00 | 0001 | ffff")
     res = decode_stream(data)
@@ -208,7 +204,7 @@ def test_fifteen_character_name_is_fine():
     assert res.diagnostics == [] and res.materials[0].fragments[1].label == "abcdefghijklmno"
 
 
-def test_invalid_utf8_is_reported_and_replaced():
+def test_invalid_utf8_is_reported_and_replaced(codes):
     res = decode_stream(create(1, 1, 13, "61ff62 00"))
     assert codes(res) == ["E502"] and "byte 9" in res.diagnostics[0].message
     assert res.materials[0].fragments[1].label == "a\ufffdb"
@@ -219,7 +215,7 @@ def _ramp(count: int, points: int) -> bytes:
     return create(1, 1, 12, f"01 00 ffff {count:02x}" + pt * points)
 
 
-def test_ramp_count_above_48_reads_48_and_desyncs():
+def test_ramp_count_above_48_reads_48_and_desyncs(codes):
     res = decode_stream(_ramp(50, 50))
     ramp = res.materials[0].fragments[1]
     assert len(ramp.points) == 48
@@ -229,7 +225,7 @@ def test_ramp_count_above_48_reads_48_and_desyncs():
     assert f"byte {13 + 48 * 32}" in res.diagnostics[1].message
 
 
-def test_ramp_count_above_the_bytes_is_lowered():
+def test_ramp_count_above_the_bytes_is_lowered(codes):
     res = decode_stream(_ramp(5, 3) + b"\0" * 7)
     assert len(res.materials[0].fragments[1].points) == 3
     assert codes(res) == ["E500", "E501"]
@@ -250,7 +246,7 @@ def test_out_of_range_enums_are_kept_for_the_validator():
     assert blender.type == 7
 
 
-def test_boolean_byte_other_than_0_1_is_true_with_a_warning():
+def test_boolean_byte_other_than_0_1_is_true_with_a_warning(codes):
     res = decode_stream(create(1, 1, 10, "02" + "0000000000000000" * 3 + "ffff"))
     assert res.materials[0].fragments[1].min is True
     assert codes(res) == ["E502"] and res.diagnostics[0].level == Severity.WARNING
@@ -261,7 +257,7 @@ def test_links_keep_dangling_ids_and_ffff_is_none():
     assert res.materials[0].fragments[1] == Output("", 99, None)
 
 
-def test_fragment_for_node_ffffffff_is_ignored():
+def test_fragment_for_node_ffffffff_is_ignored(codes):
     res = decode_stream(VIEW(node=0xFFFFFFFF))
     assert res.materials == () and codes(res) == ["E502"]
 
