@@ -8,7 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from cli_support import matc
+import robust_support as rs
 
 from matc.runtime import benchmark as bm
 from matc.compiler import compile_paths
@@ -191,3 +193,19 @@ def test_bench_memory_measures_each_case_in_a_child_of_its_own(capsys):
     assert all(r[-1].endswith("x") and float(r[-3]) > 30 for r in rows)     # a peak in MiB: a whole interpreter
     with pytest.raises(SystemExit):
         bench_memory.main(["--cases", "nonsense"])
+
+
+def test_bench_escapes_a_material_name_from_json(tmp_path):
+    """fuzz seed 300, json #4658: a JSON material named with an OSC title
+    sequence reached bench's table header raw."""
+    import json
+    from matc import api
+    red = api.compile(api.Source("material m { output color(front: rgb(1, 0, 0)) }\n", "m.mat"), target="json")
+    doc = json.loads(red.output)
+    doc["materials"][0]["name"] = "\x1b]0;pwned\x07\u202e"
+    (tmp_path / "m.json").write_text(json.dumps(doc))
+    r = rs.run_forked(["bench", "m.json", "--sizes", "2", "--samples", "1", "--memory", "off",
+                       "--precision", "float32"], cwd=tmp_path, timeout=120)
+    assert r.status == 0, r.text
+    assert b"\x1b" not in r.out and "\u202e".encode() not in r.out
+    assert b"\\x1b]0;pwned\\x07" in r.out

@@ -7,7 +7,9 @@ import stat
 from pathlib import Path
 
 import pytest
+
 from cli_support import matc
+import robust_support as rs
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from matc.ir import fragments as ir
@@ -48,6 +50,7 @@ r = ramp(a, green) { 0: #000000 1: #ffffff }
 """
     assert format_source(src) == """import "a.mat"
 import "b.mat"
+import robust_support as rs
 
 fn sq(x) = x * x
 
@@ -238,3 +241,18 @@ def test_fmt_refuses_to_overwrite_an_edit_saved_while_it_ran(tmp_path, monkeypat
     assert r.returncode == 2 and "changed while matc was working on it" in r.stderr, r.stderr
     assert f.read_text() == "material m {output color(front: view())}\n# added while formatting\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.mat"]
+
+
+def test_fmt_diff_of_a_huge_change_is_one_hunk_that_patch_applies(tmp_path):
+    """fuzz seed 600, mat #14738: 20,000 one-line functions took difflib 61 s."""
+    import shutil
+    import subprocess
+    text = "".join(f"fn f{i}() = {i}\n" for i in range(20_000))
+    (tmp_path / "in.mat").write_text(text)
+    r = rs.run_forked(["fmt", "--diff", "in.mat"], cwd=tmp_path, timeout=120)
+    assert r.status == 1, r.text
+    assert b"@@ -1,20000 +1,39999 @@" in r.out
+    if shutil.which("patch"):
+        (tmp_path / "d.diff").write_bytes(r.out)
+        subprocess.run(["patch", "-s", "in.mat", "d.diff"], cwd=tmp_path, check=True, timeout=60)
+        assert rs.run_forked(["fmt", "--check", "in.mat"], cwd=tmp_path, timeout=120).status == 0

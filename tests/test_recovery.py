@@ -7,8 +7,12 @@ import json
 import re
 from pathlib import Path
 
+import pytest
+
 import cli_support
 import matc
+import robust_support as rs
+from matc.frontend import parser as P
 from matc.frontend.ast import Binding, ERROR_NAME, MaterialDecl, Name
 from matc.frontend.parser import parse
 
@@ -160,3 +164,65 @@ def test_the_library_compile_reports_warnings_and_can_make_them_errors():
     assert res.ok and res.output and [d.code for d in res.diagnostics] == ["W402"]
     strict = matc.compile(src, target="json", warnings_as_errors=True)
     assert not strict.ok and strict.output is None and strict.exit_status() == 1
+
+
+# ----------------------------------------------------------------------------- recovery at any depth
+# Syntax-error recovery costs the same at any depth (fuzz seed 200, mat #1488:
+# control characters 64,000 brackets deep made `matc import` run for minutes,
+# because lark's accepts() copies the whole parser stack for each terminal it
+# tries).  matc/frontend/parser.py asks the LALR table instead.
+
+SNIPPETS = [
+    "material m { output color(front: rgb(1, 1 1)) }\n",
+    "material m { a = 1 + * 2\n output color(front: a) }\n",
+    "material m { output color(front: ((((1)))))) }\n",
+    "fn f(x) = x *\nmaterial m { output color(front: f(2)) }\n",
+    "material m { output ramp(v, [0: #fff, 1 #000]) }\n",
+    "import \"a.mat\" as\nmaterial m {",
+    "material m { output color(front: [1, 2,, 3]) }\n",
+    "material { } material m { output light(] }\n",
+    "material m { output color(front: noise(v,, type: perlin)) }\n",
+    ")))) material m { output color(front: 1) }",
+]
+
+
+@pytest.mark.parametrize("text", SNIPPETS)
+def test_accepts_agrees_with_lark_at_every_error(text):
+    """The table-driven answer is lark's own, at every error of these inputs."""
+    seen = []
+
+    def check(e):
+        ip = getattr(e, "interactive_parser", None)
+        if ip is None:
+            return True
+        assert P._accepts(ip) == ip.accepts()
+        seen.append(e)
+        return e.token.type != "$END"
+
+    P._NESTING.start()
+    try:
+        P._parser().parse(text, on_error=check)
+    except Exception:   # an input that cannot be finished ends the parse; the checks ran before
+        pass
+    finally:
+        P._NESTING.active = False
+    assert seen
+
+
+@pytest.mark.parametrize("depth", [64_000, 90_000])
+def test_errors_deep_inside_brackets_are_reported_without_hanging(tmp_path, depth):
+    half = depth // 2
+    text = ("material m {\n  output color(front: rgb(1, 1, 1) * " + "(" * half + "\x1b]0;x\x07"
+            + "(" * half + "1" + ")" * depth + "\n}\n")
+    (tmp_path / "in.mat").write_text(text)
+    r = rs.run_forked(["import", "in.mat", "-o", "out.mat"], cwd=tmp_path, timeout=120)
+    assert r.status == 1, r.text
+    assert "E101" in r.text and "E100" in r.text and "internal error" not in r.text
+    assert not rs.problems(r, len(text))
+
+
+def test_unclosed_brackets_at_end_of_file_close_in_one_pass(tmp_path):
+    text = "material m {\n  output color(front: " + "(" * 60_000 + "1\n"
+    (tmp_path / "in.mat").write_text(text)
+    r = rs.run_forked(["lint", "in.mat"], cwd=tmp_path, timeout=120)
+    assert r.status == 1 and "E100" in r.text and "unexpected end of file" in r.text, r.text

@@ -21,6 +21,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 import cli_support
 from cli_support import matc
+import robust_support as rs
 from matc.ir import fragments as ir
 from matc.backends.json_graph import SCHEMA_PATH
 from matc.readers.json_graph import from_json
@@ -508,3 +509,21 @@ def test_the_samples_still_read_cleanly_and_import_to_source_that_compiles(tmp_p
     rc, out, err = run("import", path, "-o", tmp_path / "s.mat")
     assert rc == 0, err
     assert run("compile", "-t", "json", tmp_path / "s.mat")[0] == 0
+
+
+def test_a_vml_bitmap_of_no_texels_is_e700_not_an_internal_error(tmp_path):
+    """fuzz seed 600, vml #1054: <dimensions>0 0 0</dimensions> reached the texture look-up."""
+    (tmp_path / "in.vml").write_text(
+        '<?xml version="1.0"?>\n<vml version="1.0">\n<node-bitmap id="n4" name="empty">\n'
+        '<dimensions>0 0 0</dimensions>\n<layers><layer-uint8 name="col_r"></layer-uint8></layers>\n'
+        '</node-bitmap>\n<node-material id="n1" name="m"><fragments>\n'
+        '<fragment-geometry id="f2"><layer_r>map_u</layer_r><layer_g>map_v</layer_g><layer_b></layer_b>'
+        '</fragment-geometry>\n'
+        '<fragment-texture id="f1"><bitmap>n4</bitmap><layer_r>col_r</layer_r><layer_g></layer_g><layer_b></layer_b>'
+        '<mapping>f2</mapping></fragment-texture>\n'
+        '<fragment-output id="f0"><label>color</label><front>f1</front></fragment-output>\n'
+        '</fragments></node-material>\n</vml>\n')
+    r = rs.run_forked(["bake", "in.vml", "-o", "o.png", "--size", "2", "--samples", "4", "-q"], cwd=tmp_path,
+                      timeout=120)
+    assert r.status == 1 and "E700" in r.text and "internal error" not in r.text, r.text
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.vml"]

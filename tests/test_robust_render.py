@@ -14,6 +14,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import cli_support
+import robust_support as rs
 
 from matc import limits, report
 
@@ -319,3 +320,27 @@ def test_a_caret_on_the_last_of_millions_of_lines_does_not_split_the_file():
     t.start()
     t.join(60)                               # only catches a hang
     assert out and out[0].splitlines()[1:] == ["    nope", "    ^~~~"]
+
+
+def test_emit_ir_escapes_a_material_name_from_json(tmp_path):
+    """fuzz seed 400, json #15171: `--emit ir` printed a JSON material's name raw."""
+    import json
+    from matc import api
+    red = api.compile(api.Source("material m { output color(front: rgb(1, 0, 0)) }\n", "m.mat"), target="json")
+    doc = json.loads(red.output)
+    doc["materials"][0]["name"] = "\x1b]0;pwned\x07"
+    (tmp_path / "m.json").write_text(json.dumps(doc))
+    r = rs.run_forked(["compile", "m.json", "--target", "json", "--emit", "ir"], cwd=tmp_path, timeout=120)
+    assert r.status == 0, r.text
+    assert b"\x1b" not in r.out and b"material \\x1b]0;pwned\\x07" in r.out
+
+
+def test_emit_ir_prints_a_pass_that_changed_nothing_in_one_line(tmp_path):
+    """fuzz seed 500, mat #5978: 1,650 minus signs printed the whole graph five
+    times (580 KB for 1.7 KB); a pass that leaves the graph as it was says so."""
+    text = "material m {\n  output color(front: rgb(1, 1, 1) * " + "-" * 1650 + "1)\n}\n"
+    (tmp_path / "in.mat").write_text(text)
+    r = rs.run_forked(["compile", "in.mat", "--target", "bytes", "--emit", "ir"], cwd=tmp_path, timeout=120)
+    assert r.status == 0, r.text
+    assert b";; m after prune\n(unchanged)\n" in r.out
+    assert not rs.problems(r, len(text))
