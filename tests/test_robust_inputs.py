@@ -25,13 +25,14 @@ ROOT = Path(__file__).resolve().parent.parent
 COMMANDS = ["lint", "compile", "fmt", "import"]
 
 
-def matc(*args, cwd=None, env_extra=None, input=b"", timeout=None):
-    """``matc ARGS`` without MATC_PATH, in-process; with a ``timeout``, in a
-    real process, where a hang (a FIFO read blocks forever, an endless
-    device) fails the test instead of stopping the suite."""
+def matc(*args, cwd=None, env_extra=None, input=b"", timeout=None, real=False):
+    """``matc ARGS`` without MATC_PATH, in-process; in a real process with a
+    ``timeout``, where a hang (a FIFO read blocks forever, an endless device)
+    fails the test instead of stopping the suite, or when ``real``: a process
+    whose /proc/self/environ holds ``env_extra`` (in-process, it holds pytest's)."""
     env = {"MATC_PATH": None, **(env_extra or {})}
-    if timeout is not None:
-        r = cli_support.process(*args, input=input, cwd=cwd, env=env, timeout=timeout)
+    if timeout is not None or real:
+        r = cli_support.process(*args, input=input, cwd=cwd, env=env, timeout=timeout or 60)
     else:
         r = cli_support.matc(*args, input=input, cwd=cwd, env=env)
     for stream in (r.stdout, r.stderr):
@@ -266,7 +267,7 @@ def test_a_link_to_the_environment_is_refused_and_echoes_nothing(tmp_path, cmd):
     # it in CI must not print the job's secrets.
     link = tmp_path / "evil.mat"
     link.symlink_to("/proc/self/environ")
-    r = matc(cmd, link, env_extra={"MATC_SECRET_TOKEN": "hunter2"})
+    r = matc(cmd, link, env_extra={"MATC_SECRET_TOKEN": "hunter2"}, real=True)
     assert r.returncode == 2 and "pseudo-file" in one_line_e112(r)
     assert b"hunter2" not in r.stdout + r.stderr and b"MATC_SECRET" not in r.stdout + r.stderr
 
@@ -344,7 +345,8 @@ def project(tmp_path):
 def _lint_import(proj, name, env_extra=None, use="leak()"):
     src = proj / "a.mat"
     src.write_text(f'import "{name}"\nmaterial m {{ output color(front: {use}) }}\n')
-    outs = [matc("lint", "-f", fmt, src, env_extra=env_extra) for fmt in ("text", "json", "sarif", "github")]
+    outs = [matc("lint", "-f", fmt, src, env_extra=env_extra, real="/proc/" in name)
+            for fmt in ("text", "json", "sarif", "github")]
     for r in outs:
         assert SECRET.encode() not in r.stdout + r.stderr
     return outs[0].stdout.decode() + outs[0].stderr.decode()
