@@ -106,6 +106,7 @@ def _clean(report: dict) -> None:
 
 @pytest.mark.parametrize("suffix", [".gltf", ".glb"])
 @pytest.mark.node
+@pytest.mark.slow
 def test_khronos_validator_finds_no_error_and_no_warning(tmp_path, suffix):
     ts = _gltf_maps(_set(tmp_path / "maps"))
     asset = tmp_path / "pkg" / f"marble{suffix}"
@@ -120,6 +121,7 @@ def test_khronos_validator_finds_no_error_and_no_warning(tmp_path, suffix):
 
 
 @pytest.mark.node
+@pytest.mark.slow
 def test_the_validator_sees_a_broken_asset(tmp_path):
     """The check can fail: an accessor whose min disagrees with its data is an error."""
     ts = _gltf_maps(_set(tmp_path))
@@ -132,6 +134,7 @@ def test_the_validator_sees_a_broken_asset(tmp_path):
 
 
 @pytest.mark.node
+@pytest.mark.slow
 def test_without_a_normal_map_there_is_no_tangent_and_no_normal_texture(tmp_path):
     ts = _set(tmp_path, normal=False, height=False)
     asset = tmp_path / "marble.gltf"
@@ -231,6 +234,7 @@ def test_material_asset_and_bytes(tmp_path):
 
 
 @pytest.mark.node
+@pytest.mark.slow
 def test_image_uris_are_relative_and_percent_encoded(tmp_path):
     ts = _gltf_maps(_set(tmp_path / "my maps", name="marble"))
     asset = tmp_path / "out" / "deep" / "marble.gltf"

@@ -197,7 +197,7 @@ def test_a_scratch_character_device_is_refused_without_being_opened(tmp_path):
     except (AttributeError, PermissionError, OSError):
         pytest.skip("cannot make device nodes here")
     for cmd in COMMANDS:
-        r = matc(cmd, node, timeout=60)
+        r = matc(cmd, node)              # a copy of /dev/null: opened by mistake, it would not hang
         assert r.returncode == 2 and "character device" in one_line_e112(r)
     assert stat.S_ISCHR(node.lstat().st_mode)      # still the node it was
 

@@ -178,6 +178,7 @@ def _multitool() -> str:
 
 
 @pytest.mark.node
+@pytest.mark.slow
 def test_microsofts_validator_with_github_rules_finds_no_error(project, tmp_path):
     """The GitHub rules (GHxxxx) and the SARIF rules (SARIFxxxx, the schema's
     and the spec's): "Gh;Sarif", because version 5.7.0's option parser
@@ -200,6 +201,7 @@ def test_microsofts_validator_with_github_rules_finds_no_error(project, tmp_path
 
 
 @pytest.mark.node
+@pytest.mark.slow
 def test_the_validator_is_strict_enough_to_fail_the_old_report(tmp_path):
     """What the validator said of matc's earlier SARIF (no fullDescription or
     help, a file name as a raw URI) it still says: the check above can fail."""

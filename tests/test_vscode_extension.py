@@ -39,6 +39,7 @@ def test_client_is_valid_javascript():
 
 
 @pytest.mark.node
+@pytest.mark.slow
 @pytest.mark.skipif(NODE is None, reason="Node.js is not installed")
 def test_vsce_packages_a_vsix(tmp_path):
     if not VSCE.exists() or not (EXT / "node_modules" / "vscode-languageclient").is_dir():
