@@ -209,6 +209,7 @@ def test_accepts_agrees_with_lark_at_every_error(text):
     assert seen
 
 
+@pytest.mark.slow              # ~10 s of CPU each: 64,000 brackets
 @pytest.mark.parametrize("depth", [64_000, 90_000])
 def test_errors_deep_inside_brackets_are_reported_without_hanging(tmp_path, depth):
     half = depth // 2
@@ -221,6 +222,7 @@ def test_errors_deep_inside_brackets_are_reported_without_hanging(tmp_path, dept
     assert not rs.problems(r, len(text))
 
 
+@pytest.mark.slow              # 10 s of CPU (100 s under load 15 on 2 cores)
 def test_unclosed_brackets_at_end_of_file_close_in_one_pass(tmp_path):
     text = "material m {\n  output color(front: " + "(" * 60_000 + "1\n"
     (tmp_path / "in.mat").write_text(text)
