@@ -50,7 +50,6 @@ r = ramp(a, green) { 0: #000000 1: #ffffff }
 """
     assert format_source(src) == """import "a.mat"
 import "b.mat"
-import robust_support as rs
 
 fn sq(x) = x * x
 
