@@ -89,6 +89,7 @@ def test_stdlib_passes_glslang(path, version):
 
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("name", sorted(_golden_programs()))
+@pytest.mark.slow
 def test_golden_programs_pass_glslang(name, version):
     _validate(_golden_programs()[name], version)
 
@@ -170,6 +171,7 @@ CONTEXTS = {
 @pytest.mark.parametrize("ctxname", sorted(CONTEXTS))
 @pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
 @pytest.mark.gl
+@pytest.mark.slow
 def test_stdlib_on_gl_matches_evaluator(path, ctxname, images):
     require_gl()
     from matc.runtime.gl_engine import bake_image_gl, evaluate_gl
@@ -204,6 +206,7 @@ def _extreme_points(n_extra: int = 0, seed: int = 3):
 
 @pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
 @pytest.mark.gl
+@pytest.mark.slow
 def test_stdlib_on_gl_matches_evaluator_at_extremes(path, images):
     require_gl()
     from matc.runtime.gl_engine import evaluate_gl

@@ -265,6 +265,7 @@ def test_a_texture_is_written_in_bands_with_box_filtered_levels(tmp_path, name, 
         assert got.shape == level.shape and np.allclose(got, level, rtol=1e-5, atol=1e-6), k
 
 
+@pytest.mark.slow
 def test_a_texture_is_made_in_bands_not_whole(tmp_path):
     """OpenImageIO's make_texture held about 30 bytes a pixel (120 MiB above
     the start at 2048², 2 GiB at 8192²): the levels are made as bands come."""

@@ -16,6 +16,9 @@ import cli_support
 
 from matc.lsp.framing import FrameReader  # noqa: E402
 
+# Every test starts a language server of its own and talks to it through real
+# pipes (about a second each on an idle 2-core machine).
+pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parent.parent
 WAIT_S = 60
 

@@ -253,6 +253,7 @@ def write_big_exr(path, width, height):
     return str(path)
 
 
+@pytest.mark.slow
 def test_an_environment_above_the_limit_is_refused_before_its_pixels_are_read(tmp_path):
     # a 0.8 MB EXR of 16384 x 8192: its irradiance took 16 GiB, "internal error: MemoryError" under 2 GiB
     from matc.limits import MAX_ENVIRONMENT_TEXELS
@@ -266,6 +267,7 @@ def test_an_environment_above_the_limit_is_refused_before_its_pixels_are_read(tm
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS and /proc/self/status are Linux's")
+@pytest.mark.slow
 def test_a_large_environment_is_read_and_integrated_in_bands(tmp_path):
     # 4096 x 2048: the irradiance's terms over the whole image took some 100
     # bytes a texel (800 MiB) and the read held the image twice; now a band's

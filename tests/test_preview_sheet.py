@@ -82,6 +82,7 @@ PLAIN = """material plain {
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS and /proc/self/status are Linux's")
+@pytest.mark.slow
 def test_an_animation_is_written_frame_by_frame_in_the_memory_of_one(tmp_path):
     # every frame was held to the end (27 bytes a pixel a frame: 150 MiB more
     # for these 64 frames): each is now encoded and let go before the next
@@ -156,6 +157,7 @@ def test_sheet_columns_are_never_more_than_its_tiles():
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS and /proc/self/status are Linux's")
+@pytest.mark.slow
 def test_a_sheet_is_written_a_row_of_tiles_at_a_time(tmp_path):
     # one 2048² tile on 256 columns allocated a 3.5 GiB canvas; the sheet was
     # also held whole, and again as float for its labels (15 bytes a pixel)

@@ -619,6 +619,7 @@ def _json_run(tmp_path, doc, command):
 
 @pytest.mark.parametrize("command", ["compile", "lint", "import"])
 @pytest.mark.parametrize("place", [label for label, _ in _json_places()])
+@pytest.mark.slow
 def test_json_of_every_wrong_type_at_every_place(place, command, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     path = dict(_json_places())[place]
