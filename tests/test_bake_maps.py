@@ -317,6 +317,7 @@ TRIVIAL_HEIGHT = """material ramp {
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS and /proc/self/status are Linux's")
+@pytest.mark.slow
 def test_a_normalised_height_map_bakes_in_the_memory_of_a_small_one(tmp_path):
     # the height map's range is known at the end: it was held whole (23 bytes
     # a pixel in float64, 370 MiB more at 4096²); its bands are spooled to disk

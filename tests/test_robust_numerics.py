@@ -164,6 +164,7 @@ def constant_subgraph_materials(draw):
 @settings(max_examples=int(os.environ.get("MATC_NUMERICS_EXAMPLES", "150")), deadline=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(constant_subgraph_materials())
+@pytest.mark.slow
 def test_float32_bake_at_o0_is_the_optimised_bake_bit_for_bit(frags):
     _same_at_o0_and_optimised(frags)
 
@@ -427,6 +428,7 @@ print("ok")
 
 
 @pytest.mark.skipif(not hasattr(os, "fork") or sys.platform != "linux", reason="RLIMIT_AS is Linux's")
+@pytest.mark.slow
 def test_largest_accepted_bakes_start_in_bounded_memory(mat_file, tmp_path):
     # the largest sizes and rows accepted start streaming bands at once: no
     # allocation up front of the image or of a row beyond matc.limits

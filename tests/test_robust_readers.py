@@ -124,6 +124,7 @@ def read_as(kind: str, cls, name, value):
 
 @pytest.mark.parametrize("kind", ["bytes", "json", "vml"])
 @pytest.mark.parametrize("cls,name", ENUM_FIELDS, ids=lambda x: getattr(x, "__name__", x))
+@pytest.mark.slow
 def test_every_undefined_value_of_every_enum_field_is_e201_at_its_fragment(kind, cls, name):
     for value in _undefined(cls, name):
         mats, diags, where = read_as(kind, cls, name, value)
@@ -273,6 +274,7 @@ _ALL_PATHS = list(_paths(DOC))
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(st.tuples(st.sampled_from(_ALL_PATHS), _json_values), min_size=1, max_size=3))
+@pytest.mark.slow
 def test_random_values_at_random_paths_never_raise(changes):
     doc = copy.deepcopy(DOC)
     text = json.dumps(doc)

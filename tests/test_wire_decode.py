@@ -277,6 +277,7 @@ def test_golden_programs_round_trip(name):
 
 @settings(deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(materials(), st.sampled_from(["reference", "big-endian"]), st.integers(0, 0xFFFFFFFE))
+@pytest.mark.slow
 def test_encode_decode_round_trip(m, order, node_id):
     data = encode_material(m, node_id, real64_order=order)
     res = decode_stream(data, real64_order=order)
