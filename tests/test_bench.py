@@ -178,6 +178,7 @@ def test_cli_bad_lists_are_usage_errors():
         assert r.returncode == 2 and "Traceback" not in r.stderr and "--sizes" in r.stderr, (sizes, r.stderr)
 
 
+@pytest.mark.slow
 def test_bench_memory_measures_each_case_in_a_child_of_its_own(capsys):
     import sys
     sys.path.insert(0, str(ROOT / "bench"))

@@ -570,6 +570,7 @@ def test_atomic_output_gets_the_usual_file_mode(tmp_path):
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS and /proc/self/status are Linux's")
+@pytest.mark.slow
 def test_running_out_of_memory_is_a_clear_error_naming_the_limit(tmp_path):
     # a 4096² preview holds its image (matc-preview(1)): 128 MiB more than an 8² one's peak is not enough
     from robust_support import BOUNDED_ENV, run_subprocess, vm_peak

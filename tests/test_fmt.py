@@ -242,6 +242,7 @@ def test_fmt_refuses_to_overwrite_an_edit_saved_while_it_ran(tmp_path, monkeypat
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.mat"]
 
 
+@pytest.mark.slow
 def test_fmt_diff_of_a_huge_change_is_one_hunk_that_patch_applies(tmp_path):
     """fuzz seed 600, mat #14738: 20,000 one-line functions took difflib 61 s."""
     import shutil

@@ -94,6 +94,7 @@ _names = st.text(max_size=15)
 
 
 @given(_names, _names)
+@pytest.mark.slow
 def test_mangle_is_injective_and_an_identifier(a, b):
     for u in (True, False):
         ma, mb = mangle(a, underscores=u), mangle(b, underscores=u)

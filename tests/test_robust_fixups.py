@@ -355,6 +355,7 @@ def test_a_material_name_cannot_inject_source_through_the_header(tmp_path):
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                   HealthCheck.too_slow])
 @given(name=st.text(XML_CHARS, min_size=1, max_size=12).filter(lambda s: len(s.strip().encode()) <= 14))
+@pytest.mark.slow
 def test_import_of_any_vml_name_compiles_back_or_says_w620(tmp_path, name):
     import_and_compile(tmp_path, "vml", _named_vml(name))
 

@@ -105,26 +105,28 @@ def test_a_process_substitution_is_read():
     assert r.returncode == 1 and b"[E106]" in r.stdout and f"/dev/fd/{rfd}:1:".encode() in r.stdout, r.stdout
 
 
-def _wait_blocked_opening_a_fifo(p, seconds: float = 120) -> None:
-    """Until ``p`` waits in the kernel for the FIFO's writer (Linux's
-    /proc/PID/wchan says wait_for_partner): a loaded machine may take longer
-    than any fixed sleep to start Python.  Elsewhere, two seconds."""
-    wchan = Path(f"/proc/{p.pid}/wchan")
+def _wait_holding(p, path: Path, seconds: float = 60) -> None:
+    """Until ``p`` has ``path`` open (Linux: /proc/PID/fd): matc opens a FIFO
+    without blocking and then waits for its writer, and a loaded machine may
+    take longer than any fixed sleep to start Python.  Elsewhere, two seconds."""
+    fds = Path(f"/proc/{p.pid}/fd")
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline and p.poll() is None:
         try:
-            if wchan.read_text() == "wait_for_partner":
+            if any(os.readlink(fd) == str(path) for fd in fds.iterdir()):
                 return
         except OSError:
-            break
+            if not fds.parent.exists():
+                break
         time.sleep(0.05)
     time.sleep(2)
 
 
 def test_a_fifo_without_a_writer_waits_and_sigint_ends_the_wait(tmp_path):
-    p = cli_support.start("lint", _fifo(tmp_path), env={"MATC_PATH": None})
+    fifo = _fifo(tmp_path)
+    p = cli_support.start("lint", fifo, env={"MATC_PATH": None})
     try:
-        _wait_blocked_opening_a_fifo(p)
+        _wait_holding(p, fifo)
         assert p.poll() is None, "a FIFO with no writer is waited for, as cat waits"
         p.send_signal(signal.SIGINT)
         out, err = p.communicate(timeout=20)

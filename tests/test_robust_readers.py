@@ -238,6 +238,7 @@ def _check_json(text: str):
 
 
 @pytest.mark.parametrize("path", list(_paths(DOC)), ids=lambda p: "/" + "/".join(map(str, p)))
+@pytest.mark.slow
 def test_every_value_replaced_by_every_json_type_is_e503_with_a_location(path):
     for wrong in WRONG:
         text = _with(DOC, path, wrong)

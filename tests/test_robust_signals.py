@@ -54,6 +54,7 @@ def earlier(tmp_path) -> bytes:
 
 @POSIX
 @pytest.mark.parametrize("name", ["SIGTERM", "SIGINT", "SIGHUP"])
+@pytest.mark.slow
 def test_a_signal_mid_write_removes_the_temporary_file_and_exits_128_plus_n(tmp_path, earlier, name):
     signum = getattr(signal, name)
     proc = start_big_bake(tmp_path)
@@ -68,6 +69,7 @@ def test_a_signal_mid_write_removes_the_temporary_file_and_exits_128_plus_n(tmp_
 
 
 @POSIX
+@pytest.mark.slow
 def test_a_sigkill_leftover_is_obviously_matcs_and_the_next_run_removes_it(tmp_path, earlier):
     proc = start_big_bake(tmp_path)
     tmp = wait_for_temp(proc, tmp_path)
