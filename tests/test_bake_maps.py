@@ -4,12 +4,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+import cli_support
 
 import matc
 from matc.diagnostics import MatcError
@@ -266,9 +267,7 @@ def test_gl_engine_is_refused_for_a_set():
 
 
 def cli(*args, cwd):
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "matc", "bake", *args], cwd=cwd, env=env, capture_output=True,
-                          text=True, timeout=300)
+    return cli_support.matc("bake", *args, cwd=cwd, text=True)
 
 
 @pytest.mark.slow
@@ -318,6 +317,7 @@ TRIVIAL_HEIGHT = """material ramp {
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS and /proc/self/status are Linux's")
+@pytest.mark.slow
 def test_a_normalised_height_map_bakes_in_the_memory_of_a_small_one(tmp_path):
     # the height map's range is known at the end: it was held whole (23 bytes
     # a pixel in float64, 370 MiB more at 4096²); its bands are spooled to disk

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
+import cli_support
 from glsl_support import STAGE, assert_glslang_all_ok, functions_harness, require_gl
 from matc.backends.glsl import FORMS, VERSIONS, emit_glsl
 from matc.compiler import compile_paths
@@ -89,6 +90,7 @@ def test_stdlib_passes_glslang(path, version):
 
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("name", sorted(_golden_programs()))
+@pytest.mark.slow
 def test_golden_programs_pass_glslang(name, version):
     _validate(_golden_programs()[name], version)
 
@@ -170,6 +172,7 @@ CONTEXTS = {
 @pytest.mark.parametrize("ctxname", sorted(CONTEXTS))
 @pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
 @pytest.mark.gl
+@pytest.mark.slow
 def test_stdlib_on_gl_matches_evaluator(path, ctxname, images):
     require_gl()
     from matc.engines.gl_compute import bake_image_gl, evaluate_gl
@@ -204,6 +207,7 @@ def _extreme_points(n_extra: int = 0, seed: int = 3):
 
 @pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
 @pytest.mark.gl
+@pytest.mark.slow
 def test_stdlib_on_gl_matches_evaluator_at_extremes(path, images):
     require_gl()
     from matc.engines.gl_compute import evaluate_gl
@@ -432,15 +436,12 @@ def test_non_finite_classes_where_glsl_keeps_them(tmp_path, images):
 @pytest.mark.slow
 def test_cli_bake_engine_gl(tmp_path):
     require_gl()
-    import subprocess
-    import sys
     import OpenImageIO as oiio
     out = {}
     for engine in ("numpy", "gl"):
         path = tmp_path / f"{engine}.exr"
-        r = subprocess.run([sys.executable, "-m", "matc", "bake", str(ROOT / "matc" / "data" / "stdlib_materials" / "wood.mat"),
-                            "--size", "48x32", "--engine", engine, "--pixel-type", "float", "-o", str(path),
-                            "--quiet"], capture_output=True, text=True)
+        r = cli_support.matc("bake", ROOT / "matc" / "data" / "stdlib_materials" / "wood.mat", "--size", "48x32", "--engine", engine,
+                             "--pixel-type", "float", "-o", path, "--quiet", text=True)
         assert r.returncode == 0, r.stderr
         buf = oiio.ImageBuf(str(path))
         out[engine] = buf.get_pixels(oiio.FLOAT)

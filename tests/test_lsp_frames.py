@@ -4,18 +4,21 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import queue
 import subprocess
-import sys
 import threading
 from pathlib import Path
 
 import pytest
 
 pytest.importorskip("pygls")
+import cli_support
+
 from matc.lsp.framing import FrameReader  # noqa: E402
 
+# Every test starts a language server of its own and talks to it through real
+# pipes (about a second each on an idle 2-core machine).
+pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parent.parent
 WAIT_S = 60
 
@@ -36,9 +39,8 @@ class Server:
     """`python -m matc lsp` and a thread that reads its messages."""
 
     def __init__(self, tmp_path):
-        self.proc = subprocess.Popen([sys.executable, "-m", "matc", "lsp"], stdin=subprocess.PIPE,
-                                     stdout=subprocess.PIPE, stderr=open(tmp_path / "stderr", "wb"),
-                                     env={**os.environ, "PYTHONPATH": str(ROOT)}, cwd=tmp_path)
+        self.proc = cli_support.start("lsp", stdin=subprocess.PIPE, stderr=open(tmp_path / "stderr", "wb"),
+                                      cwd=tmp_path)
         self.stderr = tmp_path / "stderr"
         self.got: queue.Queue = queue.Queue()
         threading.Thread(target=self._read, daemon=True).start()

@@ -13,20 +13,20 @@ import functools
 import json
 import re
 import struct
-import subprocess
 import sys
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
 from hypothesis import HealthCheck, given, settings, strategies as st
 
+import cli_support
+from cli_support import matc
+import robust_support as rs
 from matc.ir import fragments as ir
 from matc.backends.json_graph import SCHEMA_PATH
 from matc.readers.json_graph import from_json
 from matc.backends.wire import CMD_NODE_CREATE, fragment_create
 from matc.readers.wire import decode_stream
-from matc.cli import cli
 from matc.backends.decompile import decompile
 from matc.frontend.loader import load_source
 from matc.readers.vml import load_vml_scene
@@ -50,11 +50,8 @@ LOCATED = re.compile(r"^(?P<file>[^\n]+?):(?P<line>\d+):(?P<col>\d+): (?P<sev>er
 
 def run(*args) -> tuple[int, str, str]:
     """``matc ARGS`` in-process: (exit status, stdout, stderr)."""
-    r = CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=True)
-    if r.exception is not None and not isinstance(r.exception, SystemExit):
-        raise AssertionError(f"matc {' '.join(map(str, args))} raised "
-                             f"{type(r.exception).__name__}: {r.exception}") from r.exception
-    return r.exit_code, r.stdout, r.stderr
+    r = matc(*args, text=True)           # an exception out of main fails the test with its traceback
+    return r.returncode, r.stdout, r.stderr
 
 
 def located(stderr: str, code: str) -> list[re.Match]:
@@ -127,6 +124,7 @@ def read_as(kind: str, cls, name, value):
 
 @pytest.mark.parametrize("kind", ["bytes", "json", "vml"])
 @pytest.mark.parametrize("cls,name", ENUM_FIELDS, ids=lambda x: getattr(x, "__name__", x))
+@pytest.mark.slow
 def test_every_undefined_value_of_every_enum_field_is_e201_at_its_fragment(kind, cls, name):
     for value in _undefined(cls, name):
         mats, diags, where = read_as(kind, cls, name, value)
@@ -240,6 +238,7 @@ def _check_json(text: str):
 
 
 @pytest.mark.parametrize("path", list(_paths(DOC)), ids=lambda p: "/" + "/".join(map(str, p)))
+@pytest.mark.slow
 def test_every_value_replaced_by_every_json_type_is_e503_with_a_location(path):
     for wrong in WRONG:
         text = _with(DOC, path, wrong)
@@ -276,6 +275,7 @@ _ALL_PATHS = list(_paths(DOC))
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(st.tuples(st.sampled_from(_ALL_PATHS), _json_values), min_size=1, max_size=3))
+@pytest.mark.slow
 def test_random_values_at_random_paths_never_raise(changes):
     doc = copy.deepcopy(DOC)
     text = json.dumps(doc)
@@ -447,12 +447,8 @@ def test_bitmaps_at_the_texel_limit_cost_what_their_tiles_hold():
 
 def _limited(args, memory: int):
     """``python -m matc ARGS`` with its address space limited to ``memory`` bytes."""
-    resource = pytest.importorskip("resource")
-
-    def limit():
-        resource.setrlimit(resource.RLIMIT_AS, (memory, memory))
-    return subprocess.run([sys.executable, "-m", "matc", *map(str, args)], capture_output=True, text=True,
-                          preexec_fn=limit, timeout=120)
+    pytest.importorskip("resource")
+    return cli_support.process(*args, memory=memory, text=True, check=False)
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS as a memory bound is Linux's")
@@ -516,3 +512,21 @@ def test_the_samples_still_read_cleanly_and_import_to_source_that_compiles(tmp_p
     rc, out, err = run("import", path, "-o", tmp_path / "s.mat")
     assert rc == 0, err
     assert run("compile", "-t", "json", tmp_path / "s.mat")[0] == 0
+
+
+def test_a_vml_bitmap_of_no_texels_is_e700_not_an_internal_error(tmp_path):
+    """fuzz seed 600, vml #1054: <dimensions>0 0 0</dimensions> reached the texture look-up."""
+    (tmp_path / "in.vml").write_text(
+        '<?xml version="1.0"?>\n<vml version="1.0">\n<node-bitmap id="n4" name="empty">\n'
+        '<dimensions>0 0 0</dimensions>\n<layers><layer-uint8 name="col_r"></layer-uint8></layers>\n'
+        '</node-bitmap>\n<node-material id="n1" name="m"><fragments>\n'
+        '<fragment-geometry id="f2"><layer_r>map_u</layer_r><layer_g>map_v</layer_g><layer_b></layer_b>'
+        '</fragment-geometry>\n'
+        '<fragment-texture id="f1"><bitmap>n4</bitmap><layer_r>col_r</layer_r><layer_g></layer_g><layer_b></layer_b>'
+        '<mapping>f2</mapping></fragment-texture>\n'
+        '<fragment-output id="f0"><label>color</label><front>f1</front></fragment-output>\n'
+        '</fragments></node-material>\n</vml>\n')
+    r = rs.run_forked(["bake", "in.vml", "-o", "o.png", "--size", "2", "--samples", "4", "-q"], cwd=tmp_path,
+                      timeout=120)
+    assert r.status == 1 and "E700" in r.text and "internal error" not in r.text, r.text
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.vml"]

@@ -6,13 +6,15 @@ from __future__ import annotations
 import json
 import os
 import re
-import subprocess
 import sys
 import unicodedata
 from pathlib import Path
 
 import pytest
 from hypothesis import given, settings, strategies as st
+
+import cli_support
+import robust_support as rs
 
 from matc import limits, report
 
@@ -33,13 +35,11 @@ def _a_run():
         yield
 
 
-def matc(*args, cwd=None, timeout=120):
-    env = {k: v for k, v in os.environ.items() if k not in ("MATC_DEBUG", "MATC_PATH")}
-    env["PYTHONPATH"] = str(ROOT)
-    argv = [sys.executable, "-m", "matc", *(os.fsencode(a) if isinstance(a, (str, Path)) else a for a in args)]
-    r = subprocess.run(argv, capture_output=True, cwd=cwd or ROOT, env=env, timeout=timeout)
+def matc(*args, cwd=None):
+    """``matc ARGS`` in-process without MATC_PATH (bytes arguments decode as a real argv's do)."""
+    r = cli_support.matc(*args, cwd=cwd, env={"MATC_PATH": None})
     for stream in (r.stdout, r.stderr):
-        assert b"Traceback" not in stream and b"internal error" not in stream, r.stderr.decode(errors="replace")
+        assert b"internal error" not in stream, r.stderr.decode(errors="replace")
     return r
 
 
@@ -353,3 +353,27 @@ def test_two_library_calls_do_not_see_each_other_s_texts():
     assert "    material m { output color(front: nowhere) }" in text and "^~~~~~~" in text
     for other in (format_text(first.diagnostics, sources=second.sources), format_text(first.diagnostics)):
         assert other == "one.mat:1:34: error: 'nowhere' is not defined in material 'm' [E104]\n"  # no excerpt
+
+
+def test_emit_ir_escapes_a_material_name_from_json(tmp_path):
+    """fuzz seed 400, json #15171: `--emit ir` printed a JSON material's name raw."""
+    import json
+    from matc import api
+    red = api.compile(api.Source("material m { output color(front: rgb(1, 0, 0)) }\n", "m.mat"), target="json")
+    doc = json.loads(red.output)
+    doc["materials"][0]["name"] = "\x1b]0;pwned\x07"
+    (tmp_path / "m.json").write_text(json.dumps(doc))
+    r = rs.run_forked(["compile", "m.json", "--target", "json", "--emit", "ir"], cwd=tmp_path, timeout=120)
+    assert r.status == 0, r.text
+    assert b"\x1b" not in r.out and b"material \\x1b]0;pwned\\x07" in r.out
+
+
+def test_emit_ir_prints_a_pass_that_changed_nothing_in_one_line(tmp_path):
+    """fuzz seed 500, mat #5978: 1,650 minus signs printed the whole graph five
+    times (580 KB for 1.7 KB); a pass that leaves the graph as it was says so."""
+    text = "material m {\n  output color(front: rgb(1, 1, 1) * " + "-" * 1650 + "1)\n}\n"
+    (tmp_path / "in.mat").write_text(text)
+    r = rs.run_forked(["compile", "in.mat", "--target", "bytes", "--emit", "ir"], cwd=tmp_path, timeout=120)
+    assert r.status == 0, r.text
+    assert b";; m after prune\n(unchanged)\n" in r.out
+    assert not rs.problems(r, len(text))
