@@ -16,46 +16,11 @@ import grimp
 
 def import_cycles(graph) -> list[list[str]]:
     """Every set of modules that import each other round a circle (the
-    strongly connected components of more than one module, Tarjan's
-    algorithm without recursion), each sorted, in order."""
-    index: dict[str, int] = {}
-    low: dict[str, int] = {}
-    stack: list[str] = []
-    on_stack: set[str] = set()
-    found = []
-    for root in sorted(graph.modules):
-        if root in index:
-            continue
-        work = [(root, iter(sorted(graph.find_modules_directly_imported_by(root))))]
-        index[root] = low[root] = len(index)
-        stack.append(root)
-        on_stack.add(root)
-        while work:
-            module, imported = work[-1]
-            step = next(imported, None)
-            if step is not None:
-                if step not in index:
-                    index[step] = low[step] = len(index)
-                    stack.append(step)
-                    on_stack.add(step)
-                    work.append((step, iter(sorted(graph.find_modules_directly_imported_by(step)))))
-                elif step in on_stack:
-                    low[module] = min(low[module], index[step])
-                continue
-            work.pop()
-            if work:
-                low[work[-1][0]] = min(low[work[-1][0]], low[module])
-            if low[module] == index[module]:
-                component = []
-                while True:
-                    top = stack.pop()
-                    on_stack.discard(top)
-                    component.append(top)
-                    if top == module:
-                        break
-                if len(component) > 1:
-                    found.append(sorted(component))
-    return sorted(found)
+    strongly connected components of more than one module, by matc's own
+    graph library), each sorted, in order."""
+    from matc.ir.graph import strongly_connected
+    succ = {m: sorted(graph.find_modules_directly_imported_by(m)) for m in sorted(graph.modules)}
+    return sorted(sorted(c) for c in strongly_connected(succ) if len(c) > 1)
 
 
 def _shown(graph, cycles) -> str:
