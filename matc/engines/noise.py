@@ -257,44 +257,6 @@ def _solid_tables(dtype):
     return got
 
 
-def _plane_corner(tables, row: tuple, xs: tuple, ys: tuple, scratch):
-    """perlin's corner term where z is one number (a plane): the gradient's z
-    term is tabled per lattice row (_plane_tables)."""
-    def corner(di, dj, dk):
-        gx, gy, gz_term = tables[dj, dk]
-        r = row[di]
-        t = _at(gx, r)
-        t *= xs[di]
-        s = _at(gy, r, scratch)
-        s *= ys[dj]
-        t += s
-        t += _at(gz_term, r, scratch)
-        return t
-    return corner
-
-
-def _solid_corner(g_at, a, b, zi, zs: tuple, xs: tuple, ys: tuple, scratch):
-    """perlin's corner term where z varies per point."""
-    P, P_next = _PERM2, _PERM2_NEXT
-    rows = {(0, 0): _at(P, a), (0, 1): _at(P_next, a), (1, 0): _at(P, b), (1, 1): _at(P_next, b)}
-    for r in rows.values():
-        r += zi
-
-    def corner(di, dj, dk):
-        r = rows[di, dj]
-        gx, gy, gz = g_at[dk]
-        t = _at(gx, r)
-        t *= xs[di]
-        s = _at(gy, r, scratch)
-        s *= ys[dj]
-        t += s
-        s = _at(gz, r, scratch)
-        s *= zs[dk]
-        t += s
-        return t
-    return corner
-
-
 def perlin(x, y, z, dtype=np.float64, period: tuple = UNTILED) -> np.ndarray:
     """Improved Perlin noise in [-1, 1] (NaN where a coordinate is not finite)."""
     dtype = np.dtype(dtype)
