@@ -300,15 +300,21 @@ def _node_create(r: _Reader, start: int, nodes, skipped_nodes, node_for) -> None
 def _fragment_create(r: _Reader, start: int, nodes, skipped_nodes, node_for) -> None:
     """Read one m_fragment_create (a type past OUTPUT is a destroy) and apply it."""
     r.pos += 1
+    node_id, frag_id, frag = _fragment_fields(r, start)
+    _apply(r, nodes, skipped_nodes, node_for, start, node_id, frag_id, frag)
+
+
+def _fragment_fields(r: _Reader, start: int) -> tuple:
+    """(node id, fragment id, the fragment or None for a destroy) of the
+    m_fragment command whose fields start at ``r.pos`` (its byte at ``start``)."""
     node_id = r.u32("m_fragment.node_id")
     frag_id = r.u16("m_fragment.frag_id")
     ftype = r.u8("m_fragment.type")
     frag = None
     if ftype <= FragmentType.OUTPUT:
         cls = FRAGMENT_CLASSES[FragmentType(ftype)]
-        values = _read_fields(r, cls, start)
-        frag = cls(**values, span=r.span(start, r.pos))
-    _apply(r, nodes, skipped_nodes, node_for, start, node_id, frag_id, frag)
+        frag = cls(**_read_fields(r, cls, start), span=r.span(start, r.pos))
+    return node_id, frag_id, frag
 
 
 def _apply(r: _Reader, nodes, skipped_nodes, node_for, start: int, node_id: int,
@@ -361,13 +367,7 @@ def read_fragment_command(data: bytes, pos: int, *, source: str = "<bytes>",
     r = _Reader(data, source, real64_order)
     r.pos = pos + 1
     try:
-        node_id = r.u32("m_fragment.node_id")
-        frag_id = r.u16("m_fragment.frag_id")
-        ftype = r.u8("m_fragment.type")
-        frag = None
-        if ftype <= FragmentType.OUTPUT:
-            cls = FRAGMENT_CLASSES[FragmentType(ftype)]
-            frag = cls(**_read_fields(r, cls, pos), span=r.span(pos, r.pos))
+        node_id, frag_id, frag = _fragment_fields(r, pos)
     except _Truncated as t:
         r.report("E500", pos, len(data), f"the input ends inside the command that starts here: {t.what} "
                                          f"at byte {t.offset} needs {t.need} byte{'s' if t.need != 1 else ''}")
