@@ -9,10 +9,14 @@ every run must keep (README "Exit status"; issue 8):
   (tests/robust_support.py says why);
 - no raw control character (ESC, BEL, C1...) on stderr, nor on stdout where
   it is text; no value of the process environment in any output;
-- bounded time: a case that runs past --timeout seconds (default 10), plus
-  SECONDS_PER_MIB for each MiB of input, is a hang (matc's work is linear in
-  its input, but a 1.4 MB file of 165,000 bindings takes import ~30 s to parse,
-  lower, decompile, format and re-check: that is slow, not hung);
+- bounded time: a case that uses more than --timeout CPU seconds (default
+  10; the worker's and its children's), plus SECONDS_PER_MIB for each MiB of
+  input, is a hang (matc's work is linear in its input, but a 1.4 MB file of
+  55,000 bindings takes import ~60 s to parse, lower, lint, decompile, format
+  and re-check: that is slow, not hung).  CPU time, because on a machine
+  shared with other work wall time says little about matc; a case blocked
+  without using the CPU is a hang once WALL_FACTOR times the bound has passed
+  on the clock (where psutil is missing, the clock alone decides);
 - no file touched in the scratch directory but the requested outputs.
 
     python bench/fuzz_all.py --count 100000 --seed 1 --jobs 2
@@ -59,7 +63,8 @@ import fuzz_project as fp  # noqa: E402
 
 READERS = ("bytes", "json", "vml", "mat", "scene", "cli", "config", "cache", "builtin", "fix")
 SECRET = "MATC_FUZZ_SECRET_7c1e9f"
-SECONDS_PER_MIB = 60.0     # time allowed per MiB of input on top of --timeout (a loaded 2-core machine)     # put in the environment; must never be printed
+SECONDS_PER_MIB = 60.0     # CPU time allowed per MiB of input on top of --timeout
+WALL_FACTOR = 4.0          # wall time, in bounds, after which a case that uses no CPU is hung
 
 # --------------------------------------------------------------------------- seeds
 
@@ -947,15 +952,18 @@ def run_reader(reader: str, seed: int, count: int, budget: float | None, timeout
                         daemon=True)
         p.start()
         child.close()
-        current, allowance = None, timeout
+        current, allowance, clock = None, timeout, None
         while True:
             left = None if budget is None else budget - (time.monotonic() - t0)
             if left is not None and left <= 0 and current is None:
                 break
-            wait = allowance if current is not None else max(timeout, 120)
-            if not parent.poll(wait):
+            if current is not None:
+                late = _late(parent, p.pid, clock, allowance)
+            else:
+                late = None if parent.poll(max(timeout, 120)) else f"no answer in {max(timeout, 120)} s"
+            if late:
                 kind = "hang" if current is not None else "stall"
-                _record(tally, reader, current if current is not None else i, [(kind, f"no answer in {wait} s")],
+                _record(tally, reader, current if current is not None else i, [(kind, late)],
                         None, failures_dir, seed, seeds)
                 p.kill()
                 i = (current if current is not None else i) + 1
@@ -970,6 +978,7 @@ def run_reader(reader: str, seed: int, count: int, budget: float | None, timeout
                 break
             if msg[0] == "start":
                 current, allowance = msg[1], timeout + SECONDS_PER_MIB * msg[2] / (1 << 20) + msg[3]
+                clock = (time.monotonic(), _cpu_seconds(p.pid))
             elif msg[0] == "done":
                 _, idx, found, small = msg
                 tally.cases[reader] += 1
@@ -987,6 +996,40 @@ def run_reader(reader: str, seed: int, count: int, budget: float | None, timeout
         p.join(5)
         parent.close()
     tally.seconds[reader] += time.monotonic() - t0
+
+
+def _cpu_seconds(pid: int):
+    """CPU seconds used by process ``pid`` and its children, or None where
+    that cannot be read (no psutil, the process gone)."""
+    try:
+        import psutil
+        root = psutil.Process(pid)
+        total = 0.0
+        for proc in [root, *root.children(recursive=True)]:
+            with contextlib.suppress(psutil.Error):
+                t = proc.cpu_times()
+                total += t.user + t.system + t.children_user + t.children_system
+        return total
+    except Exception:       # no psutil (ImportError), or psutil.Error: the process is gone
+        return None
+
+
+def _late(conn, pid: int, clock, allowance: float):
+    """Wait for the worker's next message about its current case (started at
+    ``clock``: (monotonic, CPU seconds)); None when one came, else why the case
+    is hung: past ``allowance`` CPU seconds, or past WALL_FACTOR x that on the clock."""
+    started, cpu0 = clock
+    while True:
+        wall = time.monotonic() - started
+        cpu = _cpu_seconds(pid)
+        used = wall if cpu is None or cpu0 is None else cpu - cpu0
+        if used > allowance:
+            return f"no answer after {used:.1f} CPU s (bound {allowance:.1f} s)" if cpu is not None \
+                else f"no answer in {wall:.1f} s (bound {allowance:.1f} s)"
+        if wall > WALL_FACTOR * allowance:
+            return f"no answer in {wall:.1f} s on the clock, {used:.1f} CPU s (bound {allowance:.1f} s)"
+        if conn.poll(max(0.5, min(allowance - used, WALL_FACTOR * allowance - wall))):
+            return None
 
 
 def _record(tally: Tally, reader, index, found, small, failures_dir, seed, seeds, counted=False) -> None:

@@ -47,6 +47,19 @@ def test_same_graph_renumbering_and_differences():
     assert same_graph(nan, nan)
 
 
+def test_same_graph_pairing_by_id_order_is_only_a_shortcut():
+    # Paired by id order, 3 -> 7 reads 5 where the output reads 6: not that
+    # pairing, and no other (the colours differ).
+    a = _m({1: ir.Color(0.5, 0.5, 0.5), 2: ir.Color(1.0, 1.0, 1.0), 3: ir.Output("color", 1, None)})
+    assert not same_graph(a, _m({5: ir.Color(0.5, 0.5, 0.5), 6: ir.Color(1.0, 1.0, 1.0),
+                                 7: ir.Output("color", 6, None)}))
+    # The ids in the other order: not the id-order pairing, still the same graph.
+    assert same_graph(a, _m({5: ir.Output("color", 7, None), 6: ir.Color(1.0, 1.0, 1.0),
+                             7: ir.Color(0.5, 0.5, 0.5)}))
+    # Links to no fragment are one kind of value, whatever id they name.
+    assert same_graph(_m({1: ir.Output("color", 9, None)}), _m({1: ir.Output("color", 8, None)}))
+
+
 def test_same_graph_sharing_is_not_duplication():
     # Two users of one colour versus two users of two equal colours (the second graph
     # keeps an unused third colour so that the counts match).

@@ -58,3 +58,37 @@ def test_the_harness_sees_a_broken_promise(tmp_path, monkeypatch):
     (tmp_path / ".out.exr.tmp1.exr").write_bytes(b"x")
     assert rs.touched(before, rs.snapshot(tmp_path), ("out.exr",))
     assert rs.problems(rs.Run(["x"], status=0, out_written=10 ** 7), input_bytes=10)[0][0] == "unbounded"
+
+
+def _child(code: str):
+    import subprocess
+    return subprocess.Popen([sys.executable, "-c", code])
+
+
+@pytest.mark.parametrize("code, says, wall_factor", [
+    ("while True: pass", "CPU s (bound", 1000.0),                # busy: its CPU time passes the bound
+    ("import time; time.sleep(60)", "on the clock", 4.0),       # blocked: the clock, at WALL_FACTOR x
+])
+def test_a_case_is_hung_by_cpu_time_or_by_the_clock_when_blocked(code, says, wall_factor, monkeypatch):
+    import multiprocessing
+    import time
+    monkeypatch.setattr(fuzz_all, "WALL_FACTOR", wall_factor)
+    if fuzz_all._cpu_seconds(__import__("os").getpid()) is None:
+        pytest.skip("psutil is not installed: the clock alone decides")
+    mine, _theirs = multiprocessing.Pipe()
+    proc = _child(code)
+    try:
+        started = time.monotonic()
+        late = fuzz_all._late(mine, proc.pid, (started, fuzz_all._cpu_seconds(proc.pid)), 0.3)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert late is not None and says in late, late
+
+
+def test_a_case_that_answers_is_not_hung():
+    import multiprocessing
+    import time
+    mine, theirs = multiprocessing.Pipe()
+    theirs.send(("done",))
+    assert fuzz_all._late(mine, __import__("os").getpid(), (time.monotonic(), 0.0), 5.0) is None

@@ -549,6 +549,8 @@ class Decompiled:
     #: indices of the materials written as an approximation (W620, E201 in
     #: them): those compile back to a different graph
     approximated: set = field(default_factory=set)
+    #: the parse of ``text`` (path "<decompiled>"), for a caller that compiles it
+    parsed: object = None
 
 
 def decompile(materials: Iterable[ir.Material], *, title: Optional[str] = None,
@@ -556,7 +558,7 @@ def decompile(materials: Iterable[ir.Material], *, title: Optional[str] = None,
     """Materials as one source file in the canonical layout (matc.frontend.format).
     ``headers``: material index -> comment lines written above it.  Material
     names are made into language names, unique within the file."""
-    from matc.frontend.format import format_source
+    from matc.frontend.format import format_parsed
     diags: list[Diagnostic] = []
     approximated: set = set()
     parts = []
@@ -584,7 +586,8 @@ def decompile(materials: Iterable[ir.Material], *, title: Optional[str] = None,
         diags += [_rename(x, name, m.name) for x in d]
         parts.append(text)
     src = "\n".join(parts)
-    return Decompiled(format_source(src, "<decompiled>"), diags, approximated)
+    text, parsed = format_parsed(src, "<decompiled>")
+    return Decompiled(text, diags, approximated, parsed)
 
 
 def _rename(d: Diagnostic, new: str, old: str) -> Diagnostic:

@@ -158,7 +158,8 @@ def _shape(e, out: list):
     return out
 
 
-def _format(text: str, path: str) -> str:
+def _format(text: str, path: str):
+    """(the layout, its parse)."""
     from matc.frontend.parser import parse
     module, diags = parse(text, path)
     if diags or module is None:
@@ -180,12 +181,19 @@ def _format(text: str, path: str) -> str:
     if not same:
         raise MatcError([diag("E901", f"matc fmt could not lay out {path} without changing it; "
                                       "the file is left as it is (please report this)")])
-    return result
+    return result, module2
 
 
 def format_source(text: str, path: str = "<input>") -> str:
     """``text`` in the canonical layout.  Raises MatcError (with the syntax
     diagnostics) when it does not parse: fmt never guesses."""
+    return format_parsed(text, path)[0]
+
+
+def format_parsed(text: str, path: str = "<input>"):
+    """(``text`` in the canonical layout, the parse of that layout): the
+    formatter checks its layout by parsing it, and a caller that goes on to
+    compile the layout (matc import) lowers that parse instead of a third."""
     from matc.system.deep import run_deep
     text = text.replace("\r\n", "\n")
     return run_deep(_format, text, path)

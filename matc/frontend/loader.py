@@ -109,13 +109,19 @@ def load_source(text: str, path: str, import_path: Sequence[str] = (),
     DEFAULT_APPROX_ERROR, resolved here for every caller that has no
     configuration; a configured run passes its Settings' value), over
     the ranges proven in ``range_context``, a BakeContext or None: the default)."""
+    module, syntax = parse(text, path)
+    if module is None:
+        return Loaded(None, [], list(syntax))
+    return load_module(module, path, import_path, approx_error, range_context, syntax)
+
+
+def load_module(module, path: str, import_path: Sequence[str] = (), approx_error: Optional[float] = None,
+                range_context=None, syntax: Sequence[Diagnostic] = ()) -> Loaded:
+    """:func:`load_source` of a file already parsed (``module``, with its
+    syntax diagnostics ``syntax``)."""
     if approx_error is None:
         approx_error = DEFAULT_APPROX_ERROR
-    diags: list[Diagnostic] = []
-    module, syntax = parse(text, path)
-    diags += syntax
-    if module is None:
-        return Loaded(None, [], diags)
+    diags: list[Diagnostic] = list(syntax)
     scope = ModuleScope()
     graph = _Imports(path, import_path)
     top = _real(Path(path)) if path not in ("<stdin>", "-") else None

@@ -239,6 +239,8 @@ def same_graph(a: Material, b: Material) -> bool:
     fa, fb = a.fragments, b.fragments
     if len(fa) != len(fb):
         return False
+    if _same_in_order(fa, fb):
+        return True
     nodes = [("a", i) for i in fa] + [("b", i) for i in fb]
     frag = {("a", i): f for i, f in fa.items()} | {("b", i): f for i, f in fb.items()}
     graph = {"a": fa, "b": fb}
@@ -264,6 +266,30 @@ def same_graph(a: Material, b: Material) -> bool:
     if mapping is not None and _is_isomorphism(mapping, color, tgt):
         return True
     return _search(nodes, color, tgt)
+
+
+def _same_in_order(fa: dict, fb: dict) -> bool:
+    """Whether pairing the fragments by id order (k-th smallest with k-th
+    smallest) is already an isomorphism: what a graph compiled twice, or
+    decompiled and compiled back, usually is.  Linear, so such a comparison
+    never pays for colours; False only means "not this pairing"."""
+    pairs = dict(zip(sorted(fa), sorted(fb)))
+    renumbered = any(i != j for i, j in pairs.items())
+    for i, f in fa.items():
+        g = fb[pairs[i]]
+        if type(f) is not type(g):
+            return False
+        if renumbered and isinstance(f, Fragment):
+            links = {n: pairs.get(getattr(f, n), getattr(f, n)) for n in link_fields(f)
+                     if getattr(f, n) is not None}
+            if any(getattr(f, n) not in fa for n in links):
+                return False        # a dangling link: leave it to the general comparison
+            import dataclasses
+            f = dataclasses.replace(f, **links)
+        if (fragment_key(f) if isinstance(f, Fragment) else repr(f)) != \
+                (fragment_key(g) if isinstance(g, Fragment) else repr(g)):
+            return False
+    return True
 
 
 def _colors(comps, succ, frag, tgt) -> dict:

@@ -118,15 +118,18 @@ def import_source(source, *, input_format: Optional[str] = None, bitmap_dir: Opt
     title = f"Imported from {display_path(Path(name).name)} by matc import."
     result = decompile(materials, title=title, headers=headers)
     diags += result.diagnostics
-    _verify(result.text, materials, result.approximated, diags, same_graph)
+    _verify(result, materials, diags, same_graph)
     return Imported(result.text, materials, images, sorted(diags, key=lambda d: d.sort_key()))
 
 
-def _verify(text, materials, approximated, diags, same_graph):
-    """Recompile the source and compare graphs: the promise of matc import,
-    except for the materials (by index) the decompiler says it approximated."""
-    from matc.frontend.loader import load_source
-    loaded = load_source(text, "<imported>")
+def _verify(result, materials, diags, same_graph):
+    """Recompile the source (the formatter's own parse of it) and compare
+    graphs: the promise of matc import, except for the materials (by index)
+    the decompiler says it approximated."""
+    from matc.frontend.loader import load_module, load_source
+    loaded = (load_module(result.parsed, "<decompiled>") if result.parsed is not None
+              else load_source(result.text, "<decompiled>"))
+    approximated = result.approximated
     if len(loaded.materials) != len(materials):
         diags.append(diag("E901", "internal error: the imported source does not compile back "
                                   f"({len(loaded.materials)} of {len(materials)} materials); please report this"))
