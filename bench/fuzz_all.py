@@ -1165,7 +1165,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--reader", action="append", choices=READERS, help="only this reader (repeatable)")
     ap.add_argument("--budget", type=float, help="seconds in all (split over the readers); stop when spent")
-    ap.add_argument("--timeout", type=float, default=10.0, help="seconds one case may take before it is a hang")
+    ap.add_argument("--timeout", type=float, default=10.0, help="CPU seconds one case may take before it is a hang (plus 60 a MiB of input)")
     ap.add_argument("--memory-gib", type=float, default=4.0, help="RLIMIT_AS of the worker")
     ap.add_argument("--failures", help="write failing inputs here")
     ap.add_argument("--minimise", action="store_true", help="shrink each failing input (a few seconds each)")
