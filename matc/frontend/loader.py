@@ -176,13 +176,27 @@ def _collect_imports(module, path, key, scope, diags, graph: _Imports) -> list:
         if text is None:
             continue
         remember_source(str(target), text)
-        sub, syntax = parse(text, str(target))
+        sub, syntax = _parse_import(text, str(target))
         diags += syntax
         if sub is None:
             continue
         _collect_imports(sub, str(target), sub_key, scope, diags, graph)
         _define_fns(sub, scope, diags, origin=sub_key)
     return found
+
+
+def _parse_import(text: str, name: str):
+    """parse(text, name), once per run for each imported text (the parse is
+    only read, never changed, by what lowers it)."""
+    from matc.system.run_state import current
+    state = current()
+    if state is None:
+        return parse(text, name)
+    key = (name, text)
+    got = state.parsed_imports.get(key)
+    if got is None:
+        got = state.parsed_imports[key] = parse(text, name)
+    return got
 
 
 #: Texts that stand for files not saved yet, by real path (see unsaved_texts).

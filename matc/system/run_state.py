@@ -29,6 +29,9 @@ class RunState:
     line_index: dict = field(default_factory=dict)
     #: (st_dev, st_ino) of every file the run reads
     inputs: set = field(default_factory=set)
+    #: (name, text) of an imported file -> its parse (module, syntax
+    #: diagnostics): a thousand files importing common.mat parse it once
+    parsed_imports: dict = field(default_factory=dict)
 
 
 _CURRENT: ContextVar[Optional[RunState]] = ContextVar("matc_run_state", default=None)
