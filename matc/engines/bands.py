@@ -466,7 +466,8 @@ class _Constancy:
 def encoding_of(settings: BakeSettings, kind: str) -> Encoding:
     """The encoding of a ``kind`` file of this bake (image_files.choose_encoding)."""
     return choose_encoding(kind, settings.role, bits=settings.bits, pixel_type=settings.pixel_type,
-                           compression=settings.compression, mipmap=settings.mipmap)
+                           compression=settings.compression, mipmap=settings.mipmap,
+                           size=(settings.width, settings.height))
 
 
 def bake_to_file(material: Material, settings: BakeSettings, path: str, context: Optional[BakeContext] = None,
@@ -518,7 +519,9 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
             w.close()
             value = const.value()
             width, height = settings.width, settings.height
-            if value is not None and settings.shrink_constant and (width, height) != (1, 1):
+            # (a .ktx2 keeps its size: Basis's blocks are 4 x 4)
+            if value is not None and settings.shrink_constant and (width, height) != (1, 1) and \
+                    encoding.kind != "ktx2":
                 width = height = 1
                 w = ImageWriter(tmp, path, encoding, settings.channels, 1, 1,
                                 {**meta, "matc:shrunk_from": f"{settings.width}x{settings.height}"})

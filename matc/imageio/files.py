@@ -33,15 +33,17 @@ MAP_ROLES = {"color": "color", "albedo": "color", "reflection": "data", "height"
 def map_role(name: str) -> str:
     return MAP_ROLES.get(name, "color")
 
-#: extension -> file kind; ".tx" is OpenImageIO's tiled, mip-mapped TIFF texture.
-KINDS = {".exr": "exr", ".png": "png", ".tif": "tiff", ".tiff": "tiff", ".tx": "tx"}
+#: extension -> file kind; ".tx" is OpenImageIO's tiled, mip-mapped TIFF texture; ".ktx2" a KTX 2.0
+#: texture in Basis Universal, written through libktx (matc.imageio.ktx2; the optional extra matc[ktx]).
+KINDS = {".exr": "exr", ".png": "png", ".tif": "tiff", ".tiff": "tiff", ".tx": "tx", ".ktx2": "ktx2"}
 
 #: What each kind may hold: bit depths of integer pixels, float pixel types,
 #: compressions (the first is the default), and the default pixel type.
-BITS = {"png": (8, 16), "tiff": (8, 16), "exr": (), "tx": ()}
-PIXEL_TYPES = {"png": (), "tiff": ("float",), "exr": ("half", "float"), "tx": ("half", "float")}
-COMPRESSIONS = {"png": (), "tiff": ("zip", "none"), "exr": ("zip", "piz", "dwaa", "none"), "tx": ("zip", "none")}
-DEFAULT_PIXEL_TYPE = {"png": "uint8", "tiff": "uint16", "exr": "half", "tx": "half"}
+BITS = {"png": (8, 16), "tiff": (8, 16), "exr": (), "tx": (), "ktx2": (8,)}
+PIXEL_TYPES = {"png": (), "tiff": ("float",), "exr": ("half", "float"), "tx": ("half", "float"), "ktx2": ()}
+COMPRESSIONS = {"png": (), "tiff": ("zip", "none"), "exr": ("zip", "piz", "dwaa", "none"), "tx": ("zip", "none"),
+                "ktx2": ()}             # Basis's codec follows the map's role (matc.imageio.ktx2)
+DEFAULT_PIXEL_TYPE = {"png": "uint8", "tiff": "uint16", "exr": "half", "tx": "half", "ktx2": "uint8"}
 MIPMAPPED = ("exr", "tx")           # kinds written tiled and mip-mapped (mip_writer); .tx always is
 
 #: Rec.709 / sRGB primaries and the D65 white point, as EXR's chromaticities
@@ -57,7 +59,7 @@ SRGB, LINEAR, RAW = "srgb_rec709_scene", "lin_rec709_scene", "Raw"
 @dataclass(frozen=True)
 class Encoding:
     """How one image file stores its pixels."""
-    kind: str                       # "exr", "png", "tiff" or "tx" (KINDS)
+    kind: str                       # "exr", "png", "tiff", "tx" or "ktx2" (KINDS)
     role: str                       # "color" or "data" (ROLES)
     pixel_type: str                 # OpenImageIO's name: "uint8", "uint16", "half", "float"
     compression: Optional[str]      # None where the format has no choice (PNG)
@@ -106,10 +108,13 @@ def _choice(what: str, value, allowed: tuple, kind: str) -> list:
 
 
 def choose_encoding(kind: str, role: str, *, bits: Optional[int] = None, pixel_type: Optional[str] = None,
-                    compression: Optional[str] = None, mipmap: bool = False) -> Encoding:
+                    compression: Optional[str] = None, mipmap: bool = False,
+                    size: Optional[tuple] = None) -> Encoding:
     """The encoding of a ``kind`` file holding a ``role`` map, from what was
     asked (None: the kind's default).  A request the kind cannot honour, or
-    two that contradict each other, is E901 (a usage error), never ignored."""
+    two that contradict each other, is E901 (a usage error), never ignored;
+    so is a .ktx2 of a (width, height) ``size`` Basis cannot hold, or without
+    pyktx (the one place both are asked, for every bake, before any pixel)."""
     if role not in ROLES:
         raise ValueError(f"role must be one of {ROLES}, not {role!r}")
     bad = _choice("--bits", bits, BITS[kind], kind) + _choice("--pixel-type", pixel_type, PIXEL_TYPES[kind], kind)
@@ -117,13 +122,18 @@ def choose_encoding(kind: str, role: str, *, bits: Optional[int] = None, pixel_t
     if bits is not None and pixel_type is not None and not bad:
         bad.append(f"--bits {bits} and --pixel-type {pixel_type} contradict each other (one is an integer, "
                    "the other a float pixel)")
-    if mipmap and kind not in MIPMAPPED:
+    if mipmap and kind not in MIPMAPPED and kind != "ktx2":       # a .ktx2 always holds its mip chain
         bad.append(f"--mipmap does not apply to .{kind} files (it writes .exr or .tx)")
+    if kind == "ktx2":
+        from matc.imageio.ktx2 import require_pyktx, size_problems
+        bad += size_problems(*size) if size is not None else []
+        if not bad:
+            require_pyktx()
     if bad:
         raise MatcError([diag("E901", m) for m in bad])
     chosen = pixel_type or (f"uint{bits}" if bits else DEFAULT_PIXEL_TYPE[kind])
     comp = compression or (COMPRESSIONS[kind][0] if COMPRESSIONS[kind] else None)
-    return Encoding(kind, role, chosen, comp, mipmap or kind == "tx")
+    return Encoding(kind, role, chosen, comp, kind in MIPMAPPED and (mipmap or kind == "tx"))
 
 
 def to_file_values(px: np.ndarray, encoding: Encoding) -> np.ndarray:
@@ -186,6 +196,12 @@ class ImageWriter:
                  meta: dict):
         import OpenImageIO as oiio
         self.encoding, self.path, self.tmp = encoding, path, tmp
+        # a .tx / --mipmap file and a .ktx2 are written by writers of their own, with the same calls
+        self.own_writer = encoding.mipmap or encoding.kind == "ktx2"
+        if encoding.kind == "ktx2":
+            from matc.imageio.ktx2 import Ktx2Writer
+            self.out = Ktx2Writer(tmp, path, encoding, channels, width, height, meta)
+            return
         self.spec = image_spec(encoding, channels, width, height, meta)
         if encoding.mipmap:
             from matc.imageio.mip_writer import MipWriter
@@ -198,20 +214,20 @@ class ImageWriter:
 
     def write(self, y0: int, y1: int, px: np.ndarray):
         values = to_file_values(px, self.encoding)
-        if self.encoding.mipmap:
+        if self.own_writer:
             self.out.write(y0, y1, values)
         elif not self.out.write_scanlines(y0, y1, 0, values):
             raise write_error(self.path, f"cannot write scanlines: {self.out.geterror().strip()}")
 
     def close(self):
-        if self.encoding.mipmap:
+        if self.own_writer:
             self.out.close()
         elif not self.out.close():
             raise write_error(self.path, f"cannot finish the image: {self.out.geterror().strip()}")
 
     def abandon(self):
         """Close without checking: the file is being discarded."""
-        self.out.abandon() if self.encoding.mipmap else self.out.close()
+        self.out.abandon() if self.own_writer else self.out.close()
 
 
 class BehindWriter:

@@ -106,14 +106,14 @@ class Encoding:
 
 def encoding_for(kind: Optional[str], bits: Optional[int] = None, role: str = "color",
                  pixel_type: Optional[str] = None) -> Encoding:
-    """The encoding of a file of ``kind`` ("png", "tif", "exr", "tx"; None: a
+    """The encoding of a file of ``kind`` ("png", "tif", "exr", "tx", "ktx2"; None: a
     bake to memory, judged as a half EXR) with ``bits`` per channel (integer
-    formats; default 8 for PNG, 16 for TIFF) or a float ``pixel_type`` (a
+    formats; default 8 for PNG and KTX2, 16 for TIFF) or a float ``pixel_type`` (a
     float TIFF), for a map of ``role``."""
     if kind in (None, "exr", "tx") or (kind == "tif" and pixel_type is not None):
         return Encoding("half", False)
     if bits is None:
-        bits = 8 if kind == "png" else 16
+        bits = 8 if kind in ("png", "ktx2") else 16
     return Encoding("8-bit" if bits == 8 else "16-bit", role == "color")
 
 

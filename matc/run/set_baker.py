@@ -229,7 +229,7 @@ def map_encoding(path: str, role: str, settings: BakeSettings, height: bool = Fa
         elif kind == "exr":
             pixel_type = "float"
     return choose_encoding(kind, role, bits=bits, pixel_type=pixel_type, compression=settings.compression,
-                           mipmap=settings.mipmap)
+                           mipmap=settings.mipmap, size=(settings.width, settings.height))
 
 
 def _open(stack: contextlib.ExitStack, path: str, sink, settings: BakeSettings, follow_links: bool = True):

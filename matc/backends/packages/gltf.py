@@ -22,6 +22,11 @@ Samplers repeat where the set is tileable and clamp to the edge otherwise
 (a repeating sampler would blend an untileable texture's opposite edges at
 the quad's border).
 
+Maps baked to .ktx2 (Basis Universal, matc.imageio.ktx2: ETC1S for the
+albedo, UASTC for the normal map) are images of mimeType image/ktx2 that
+each texture reaches through KHR_texture_basisu's "source", with no PNG
+fallback: the extension is in extensionsUsed and extensionsRequired.
+
 Bytes are deterministic: the buffer (204 bytes at most) is a base64 data URI
 inside the .gltf, so the asset is one file, written whole or not at all; a
 .glb holds the buffer and the images in its binary chunk.
@@ -38,7 +43,7 @@ import numpy as np
 from matc.version import __version__
 from matc.diagnostics import MatcError, diag
 from matc.display import display_path
-from matc.backends.packages.needs import set_problems, tileable, uri_reference
+from matc.backends.packages.needs import KTX2_SUFFIX, set_problems, tileable, uri_reference
 
 # glTF's enumerations (the specification's values).
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
@@ -47,7 +52,10 @@ TRIANGLES = 4
 LINEAR, LINEAR_MIPMAP_LINEAR = 9729, 9987
 REPEAT, CLAMP_TO_EDGE = 10497, 33071
 
-MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg"}
+MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg", ".ktx2": "image/ktx2"}
+#: The extension a texture of a KTX2 image goes through (its "source" is the image; there is no core
+#: fallback, so the extension is required as well as used).
+BASISU = "KHR_texture_basisu"
 
 #: The bake plane's corners (u, v), counter-clockwise seen from +Z.
 CORNERS = ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))
@@ -118,7 +126,9 @@ def _document(texture_set, image_of) -> tuple[dict, _Buffer]:
 
     def texture(m) -> dict:
         images.append(image_of(buf, m))
-        textures.append({"sampler": 0, "source": len(images) - 1})
+        ktx2 = Path(m.path).suffix.lower() == KTX2_SUFFIX
+        source = {"extensions": {BASISU: {"source": len(images) - 1}}} if ktx2 else {"source": len(images) - 1}
+        textures.append({"sampler": 0, **source})
         return {"index": len(textures) - 1}
 
     name = texture_set.material
@@ -134,6 +144,8 @@ def _document(texture_set, image_of) -> tuple[dict, _Buffer]:
         "textures": textures, "images": images,
         "samplers": [{"magFilter": LINEAR, "minFilter": LINEAR_MIPMAP_LINEAR, "wrapS": wrap, "wrapT": wrap}],
     }
+    if any(BASISU in t.get("extensions", {}) for t in textures):
+        doc = {"extensionsUsed": [BASISU], "extensionsRequired": [BASISU], **doc}
     return doc, buf
 
 

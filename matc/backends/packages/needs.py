@@ -19,8 +19,9 @@ SUFFIXES = {"gltf": (".gltf", ".glb"), "mtlx": (".mtlx",)}
 #: glTF has no displacement.
 ALWAYS = ("albedo",)
 WHERE_DISPLACED = {"gltf": ("normal",), "mtlx": ("normal", "height")}
-#: glTF 2.0's core image formats (KTX2 needs an extension).
-GLTF_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
+#: glTF 2.0's core image formats, and KTX2 (Basis Universal) through the KHR_texture_basisu extension.
+GLTF_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".ktx2")
+KTX2_SUFFIX = ".ktx2"
 
 #: What a written map's metadata says about it (matc.run.texture_set.WrittenMap.metadata).
 NORMAL_CONVENTION = "matc:normal_convention"      # "opengl" (+Y) or "directx" (-Y)
@@ -108,8 +109,13 @@ def map_problems(option: str, maps: Mapping[str, str], metadata: Mapping[str, Ma
     if kind == "gltf":
         for name, written in maps.items():
             if Path(written).suffix.lower() not in GLTF_IMAGE_SUFFIXES:
-                raise usage(f"--gltf: glTF 2.0 images are PNG or JPEG; the {name} map is "
-                            f"{display_path(written)} (bake it to .png)")
+                raise usage(f"--gltf: glTF 2.0 images are PNG or JPEG, or KTX2 through KHR_texture_basisu; the "
+                            f"{name} map is {display_path(written)} (bake it to .png or .ktx2)")
+    else:
+        for name, written in maps.items():
+            if Path(written).suffix.lower() == KTX2_SUFFIX:
+                raise usage(f"--mtlx: MaterialX renderers read images through OpenImageIO and the like, which do "
+                            f"not read KTX2; the {name} map is {display_path(written)} (bake it to .png or .exr)")
     convention = str(metadata.get("normal", {}).get(NORMAL_CONVENTION, "opengl"))
     if convention.lower() != "opengl":
         raise usage(f"{option}: the package reads OpenGL (+Y) normal maps, and the normal map is {convention} "

@@ -1,0 +1,142 @@
+"""KTX 2.0 textures supercompressed with Basis Universal, through libktx's
+Python binding (PyPI ``pyktx``, the optional extra ``matc[ktx]``).
+
+A .ktx2 file is what a GPU engine uploads without decoding a PNG first: the
+Basis Universal data transcodes at load time to whatever block format the
+GPU has (BC7, ASTC, ETC2...).  Basis has two codecs, ETC1S (small: 0.3-1.25
+bits a texel in its documentation, "lower quality") and UASTC ("comparable
+to BC7", 8 bits a texel before lossless compression).  Every map matc writes
+is UASTC, then Zstandard (level 10): normal maps must be (ETC1S's shared
+endpoints bend normals), and for colour the difference is large on matc's
+own materials (bench/bench_ktx2.py, 256 x 256 albedo maps of marble, brick,
+wood and terrain: ETC1S 26-38 dB PSNR with texels off by up to 129 of 255,
+UASTC 41-52 dB, up to 40) at 5-6 times ETC1S's bytes.  UASTC level 1
+("faster") is as good as libktx's default level 2 on those maps (40.7
+against 40.9 dB on terrain) in a fifth of the time.  Colour maps (albedo,
+color, emission, any label) are sRGB-encoded (vkFormat R8G8B8_SRGB: the
+transfer function sRGB), data maps (normal, height, reflection) linear
+(UNORM); a one-channel map is R8.  UASTC encodes each 4 x 4 block on its
+own, so the bytes do not depend on the number of threads (checked: the same
+file with 1 and 2); the encoder uses every core.
+
+Every file holds the whole mip chain down to 1 x 1 (a compressed texture
+cannot be mip-mapped by the GPU at load time, and glTF's sampler asks for
+mipmaps): each level the 2 x 2 box mean of the one above, in linear light
+(the filter of matc's .tx files, matc.imageio.mip_writer), encoded to 8 bits
+after.  Rows are stored as baked, top row first (KTXorientation "rd", the
+orientation glTF's top-left texture origin reads).  The base level's sides
+must be multiples of 4 (Basis's blocks; KHR_texture_basisu requires it), which
+:func:`size_problems` says before a bake starts.  matc's attributes (what
+made the file) are KTX2 key/value pairs under their own names; KTXwriter
+names matc (libktx adds its own version).
+"""
+from __future__ import annotations
+
+import os
+from typing import Optional
+
+import numpy as np
+
+from matc.version import __version__
+from matc.diagnostics import MatcError, diag
+from matc.srgb import srgb_decode_array
+from matc.system.atomic import write_error
+
+EXTRA = "pip install 'matc[ktx]'"
+UASTC_LEVEL, ZSTD_LEVEL = 1, 10         # libktx's KTX_PACK_UASTC_LEVEL_FASTER; see the module's docstring
+BLOCK = 4
+
+
+def require_pyktx():
+    """The pyktx module; E901 (exit 2) naming the extra where it is missing
+    or cannot load libktx, before anything is baked."""
+    try:
+        import pyktx
+        return pyktx
+    except (ImportError, OSError) as e:
+        raise MatcError([diag("E901", f".ktx2 textures are written with libktx's Python binding, pyktx, which "
+                                      f"is not installed or cannot load libktx ({e}): {EXTRA} (pyktx builds "
+                                      "against an installed libktx, KTX-Software 4.3 or later)")]) from None
+
+
+def size_problems(width: int, height: int) -> list:
+    """Why a ``width`` x ``height`` image cannot be a .ktx2 (empty: it can)."""
+    if width % BLOCK or height % BLOCK:
+        return [f"a .ktx2 texture's sides are multiples of {BLOCK} (Basis Universal's blocks; KHR_texture_basisu "
+                f"requires it): {width}x{height} is not (--size {width + -width % BLOCK}x{height + -height % BLOCK})"]
+    return []
+
+
+def halve(level: np.ndarray, width: int, height: int) -> np.ndarray:
+    """(H, W, C) float -> (height, width, C): 2 x 2 box means (an odd side's
+    last texel takes three), as mip_writer makes a .tx's levels."""
+    from matc.imageio.mip_writer import halve_columns
+    cols = halve_columns(level, width)
+    return halve_columns(cols.transpose(1, 0, 2), height).transpose(1, 0, 2)
+
+
+def _vk_format(pyktx, channels: int, srgb: bool):
+    names = {1: "R8", 2: "R8G8", 3: "R8G8B8", 4: "R8G8B8A8"}
+    return getattr(pyktx.VkFormat, f"VK_FORMAT_{names[channels]}_{'SRGB' if srgb else 'UNORM'}")
+
+
+class Ktx2Writer:
+    """A .ktx2 written to ``tmp`` when it is closed: the base level's 8-bit
+    file values (matc.imageio.files.to_file_values) are gathered as the bands
+    come, then the levels are made, compressed and written (errors name
+    ``path``)."""
+
+    def __init__(self, tmp: str, path: str, encoding, channels: tuple, width: int, height: int, meta: dict):
+        self.pyktx = require_pyktx()
+        self.tmp, self.path, self.encoding = tmp, path, encoding
+        self.width, self.height, self.meta = width, height, meta
+        self.base: Optional[np.ndarray] = np.zeros((height, width, len(channels)), np.uint8)
+
+    def write(self, y0: int, y1: int, values: np.ndarray) -> None:
+        self.base[y0:y1] = values.reshape(y1 - y0, self.width, -1)
+
+    def levels(self) -> list:
+        """The 8-bit levels, base first, down to 1 x 1."""
+        from matc.imageio.mip_writer import level_sizes
+        from matc.imageio.files import to_file_values
+        srgb = self.encoding.srgb
+        ramp = np.arange(256, dtype=np.float64) / 255.0
+        linear = (srgb_decode_array(ramp) if srgb else ramp).astype(np.float32)[self.base]
+        out = [self.base]
+        for w, h in level_sizes(self.width, self.height)[1:]:
+            linear = halve(linear, w, h)
+            out.append(to_file_values(linear, self.encoding))
+        return out
+
+    def _texture(self, levels: list):
+        k = self.pyktx
+        info = k.KtxTextureCreateInfo(gl_internal_format=None, base_width=self.width, base_height=self.height,
+                                      base_depth=1, vk_format=_vk_format(k, self.base.shape[2], self.encoding.srgb),
+                                      num_levels=len(levels))
+        tex = k.KtxTexture2.create(info, k.KtxTextureCreateStorage.ALLOC)
+        for i, level in enumerate(levels):
+            tex.set_image_from_memory(i, 0, 0, np.ascontiguousarray(level).tobytes())
+        kv = tex.kv_data
+        kv.add_kv_pair("KTXorientation", b"rd\0")
+        kv.add_kv_pair("KTXwriter", f"matc {__version__}".encode() + b"\0")     # libktx adds its own version
+        for key, value in sorted(self.meta.items()):
+            kv.add_kv_pair(str(key), str(value).encode("utf-8") + b"\0")
+        return tex
+
+    def close(self) -> None:
+        if self.base is None:       # abandoned: the file is being discarded
+            return
+        k = self.pyktx
+        try:
+            tex = self._texture(self.levels())
+            tex.compress_basis(k.KtxBasisParams(uastc=True, thread_count=os.cpu_count() or 1,
+                                                uastc_flags=UASTC_LEVEL))
+            tex.deflate_zstd(ZSTD_LEVEL)
+            tex.write_to_named_file(self.tmp)
+        except k.KtxError as e:
+            raise write_error(self.path, f"libktx: {e}") from None
+        finally:
+            self.base = None
+
+    def abandon(self) -> None:
+        self.base = None
