@@ -171,8 +171,8 @@ def test_defaults_of_each_kind():
 
 
 def test_file_kinds_by_extension():
-    assert [file_kind(p) for p in ("a.EXR", "b.png", "c.tif", "d.TIFF", "e.tx")] == \
-        ["exr", "png", "tiff", "tiff", "tx"]
+    assert [file_kind(p) for p in ("a.EXR", "b.png", "c.tif", "d.TIFF", "e.tx", "f.KTX2")] == \
+        ["exr", "png", "tiff", "tiff", "tx", "ktx2"]
     with pytest.raises(MatcError) as e:
         file_kind("x.jpg")
     assert ".tx" in e.value.diagnostics[0].message

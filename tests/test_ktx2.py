@@ -1,0 +1,201 @@
+""".ktx2 outputs (matc.imageio.ktx2): Basis Universal UASTC through libktx's binding pyktx
+(the ktx extra, which .ci/test installs where libktx is), read back with libktx itself;
+the refusals, and a missing pyktx, hold everywhere."""
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+
+from cli_support import matc
+from matc.diagnostics import MatcError
+from matc.imageio.files import choose_encoding
+
+ROOT = Path(__file__).resolve().parent.parent
+MARBLE = str(ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat")
+SIZE = 64
+#: UASTC's error: the Basis Universal documentation calls it "comparable to BC7"; BC7 keeps
+#: smooth and textured 8-bit content above 40 dB PSNR, and no texel of a map this test bakes
+#: may be off by more than an eighth of the range (wrong rows, channels or levels are off by
+#: far more: marble's albedo read upside down is 17 dB and off by 120).
+MIN_PSNR, MAX_ERROR = 40.0, 32
+
+
+def needs_pyktx():
+    return pytest.importorskip("pyktx", reason="pyktx (the ktx extra) needs an installed libktx; .ci/test "
+                                               "installs it where there is one")
+
+
+def bake_set(tmp_path, ext, *maps, extra=()):
+    r = matc("bake", MARBLE, "--size", str(SIZE), "--samples", "1", "-q", "-o",
+             str(tmp_path / f"{{material}}_{{map}}.{ext}"), *(a for m in maps for a in ("--map", m)), *extra,
+             text=True)
+    assert r.returncode == 0, r.output
+    return r
+
+
+def decoded(path, level=0):
+    """(levels, oetf, supercompression, key/values, level ``level`` as (H, W, 4) uint8), through libktx."""
+    pyktx = needs_pyktx()
+    tex = pyktx.KtxTexture2.create_from_named_file(str(path))
+    facts = (tex.num_levels, tex.oetf, tex.supercompression_scheme, tex.kv_data.copy())
+    assert tex.needs_transcoding
+    tex.transcode_basis(pyktx.KtxTranscodeFmt.RGBA32)
+    w, h = max(1, tex.base_width >> level), max(1, tex.base_height >> level)
+    start = tex.image_offset(level, 0, 0)
+    px = np.frombuffer(tex.data()[start:start + tex.image_size(level)], np.uint8).reshape(h, w, 4)
+    return (*facts, px)
+
+
+def png(path) -> np.ndarray:
+    return oiio.ImageBuf(str(path)).get_pixels(oiio.UINT8).astype(int)
+
+
+def within_uastc_error(got: np.ndarray, want: np.ndarray) -> None:
+    d = got[..., :want.shape[2]].astype(int) - want
+    psnr = 20 * np.log10(255 / max(np.sqrt((d ** 2).mean()), 1e-9))
+    assert psnr >= MIN_PSNR and np.abs(d).max() <= MAX_ERROR, (psnr, np.abs(d).max())
+
+
+# --------------------------------------------------------------------------- everywhere
+
+
+@pytest.mark.parametrize("asked, words", [
+    ({"bits": 16}, "--bits 16 is not one a .ktx2 file takes (8)"),
+    ({"pixel_type": "half"}, "--pixel-type half does not apply to .ktx2"),
+    ({"compression": "zip"}, "--compression zip does not apply to .ktx2"),
+    ({"size": (66, 64)}, "multiples of 4"),
+])
+def test_what_a_ktx2_cannot_hold_is_a_usage_error(asked, words):
+    with pytest.raises(MatcError) as e:
+        choose_encoding("ktx2", "color", **asked)
+    assert [d.code for d in e.value.diagnostics] == ["E901"] and words in e.value.diagnostics[0].message
+
+
+@pytest.mark.parametrize("args", [
+    ["-o", "{dir}/a.ktx2"],
+    ["-o", "{dir}/{{material}}_{{map}}.ktx2", "--map", "albedo", "--gltf", "{dir}/{{material}}.gltf"],
+])
+def test_without_pyktx_the_error_names_the_extra_and_nothing_is_written(tmp_path, monkeypatch, args):
+    monkeypatch.setitem(sys.modules, "pyktx", None)          # what an environment without it imports
+    r = matc("bake", MARBLE, "--size", "8", *(a.format(dir=tmp_path) for a in args), text=True)
+    assert r.returncode == 2 and "E901" in r.output and "pip install 'matc[ktx]'" in r.output, r.output
+    assert "Traceback" not in r.output and "internal error" not in r.output
+    assert os.listdir(tmp_path) == []
+
+
+def test_a_size_basis_cannot_hold_is_refused_before_baking(tmp_path):
+    r = matc("bake", MARBLE, "--size", "30x32", "-o", str(tmp_path / "a.ktx2"), text=True)
+    assert r.returncode == 2 and "30x32 is not (--size 32x32)" in r.output, r.output
+    assert os.listdir(tmp_path) == []
+
+
+def test_materialx_refuses_ktx2_maps(tmp_path):
+    r = matc("bake", MARBLE, "--size", "8", "-o", str(tmp_path / "{material}_{map}.ktx2"), "--map", "albedo",
+             "--mtlx", str(tmp_path / "m.mtlx"), text=True)
+    assert r.returncode == 2 and "do not read KTX2" in r.output, r.output
+    assert os.listdir(tmp_path) == []
+
+
+# --------------------------------------------------------------------------- with libktx
+
+
+def test_maps_read_back_with_libktx_within_uastc_error_of_the_png(tmp_path):
+    needs_pyktx()
+    bake_set(tmp_path, "ktx2", "albedo", "normal", "height")
+    bake_set(tmp_path, "png", "albedo", "normal", "height", extra=("--bits", "8"))
+    levels = int(np.log2(SIZE)) + 1
+    for name, oetf in (("albedo", 2), ("normal", 1), ("height", 1)):     # KHR_DF_TRANSFER_SRGB, _LINEAR
+        count, transfer, scheme, kv, px = decoded(tmp_path / f"marble_{name}.ktx2")
+        assert (count, transfer, int(scheme)) == (levels, oetf, 0), name      # Zstd is inflated on load
+        assert kv["KTXorientation"] == b"rd\0" and kv["matc:map"] == f"{name}\0".encode()
+        assert kv["matc:material"] == b"marble\0" and kv["KTXwriter"].startswith(b"matc ")
+        assert px.shape == (SIZE, SIZE, 4) and (px[..., 3] == 255).all()
+        within_uastc_error(px, png(tmp_path / f"marble_{name}.png"))
+    raw = (tmp_path / "marble_normal.ktx2").read_bytes()
+    assert raw[:12] == b"\xabKTX 20\xbb\r\n\x1a\n" and int.from_bytes(raw[44:48], "little") == 2    # Zstandard
+
+
+def test_each_level_is_the_box_mean_of_the_one_above_in_linear_light(tmp_path):
+    needs_pyktx()
+    from matc.srgb import srgb_decode_array, srgb_encode
+    bake_set(tmp_path, "ktx2", "albedo")
+    bake_set(tmp_path, "png", "albedo")
+    linear = srgb_decode_array(png(tmp_path / "marble_albedo.png") / 255.0)
+    for level in (1, 2):
+        h, w = linear.shape[0] // 2, linear.shape[1] // 2
+        linear = linear.reshape(h, 2, w, 2, 3).mean(axis=(1, 3))
+        want = np.floor(srgb_encode(linear) * 255 + 0.5).astype(int)
+        within_uastc_error(decoded(tmp_path / "marble_albedo.ktx2", level)[-1], want)
+
+
+def test_a_ktx2_is_deterministic(tmp_path):
+    needs_pyktx()
+    for d in ("a", "b"):
+        (tmp_path / d).mkdir()
+        bake_set(tmp_path / d, "ktx2", "albedo")
+    assert (tmp_path / "a" / "marble_albedo.ktx2").read_bytes() == (tmp_path / "b" / "marble_albedo.ktx2").read_bytes()
+
+
+def test_a_failed_encode_leaves_no_file_and_names_the_output(tmp_path, monkeypatch):
+    pyktx = needs_pyktx()
+
+    def fail(self, params):
+        raise pyktx.KtxError("ktxTexture2_CompressBasisEx", pyktx.KtxErrorCode.OUT_OF_MEMORY)
+    monkeypatch.setattr(pyktx.KtxTexture2, "compress_basis", fail)
+    out = tmp_path / "a.ktx2"
+    r = matc("bake", MARBLE, "--size", "8", "-o", str(out), text=True)
+    assert r.returncode == 2 and "E900" in r.output and "a.ktx2" in r.output and "libktx" in r.output, r.output
+    assert os.listdir(tmp_path) == []                   # nor a temporary file
+
+
+def test_an_output_that_is_an_input_is_refused(tmp_path):
+    needs_pyktx()
+    src = tmp_path / "m.ktx2"
+    src.write_text(Path(MARBLE).read_text())
+    r = matc("bake", str(src), "--input-format", "mat", "--size", "8", "-o", str(src), text=True)
+    assert r.returncode == 2 and "E900" in r.output, r.output
+    assert src.read_text() == Path(MARBLE).read_text()
+
+
+def _basisu_package(tmp_path, suffix):
+    needs_pyktx()
+    bake_set(tmp_path, "ktx2", "albedo", "normal", extra=("--gltf", str(tmp_path / f"{{material}}{suffix}")))
+    return tmp_path / f"marble{suffix}"
+
+
+def test_gltf_textures_reach_ktx2_images_through_khr_texture_basisu(tmp_path):
+    doc = json.loads(_basisu_package(tmp_path, ".gltf").read_text())
+    assert doc["extensionsUsed"] == doc["extensionsRequired"] == ["KHR_texture_basisu"]
+    assert [i["mimeType"] for i in doc["images"]] == ["image/ktx2"] * 2
+    assert [i["uri"] for i in doc["images"]] == ["marble_albedo.ktx2", "marble_normal.ktx2"]
+    assert [t["extensions"]["KHR_texture_basisu"]["source"] for t in doc["textures"]] == [0, 1]
+    assert all("source" not in t for t in doc["textures"])     # no core fallback: the extension is required
+
+
+#: What gltf-validator 2.0.0-dev.3.10 (the newest on npm) says of an asset whose images are KTX2,
+#: since it does not implement KHR_texture_basisu: the extension is unknown to it (info), the
+#: images' mimeType is not PNG or JPEG and their bytes are no format it reads (warnings), and the
+#: images look unused, as it does not follow the extension's source (infos).  Exactly these, for
+#: the two images; everything else of the asset it checks as usual, with no finding.
+def unsupported_basisu(images: int) -> list:
+    said = [("UNSUPPORTED_EXTENSION", 2, "/extensionsUsed/0")]
+    for i in range(images):
+        said += [("VALUE_NOT_IN_LIST", 1, f"/images/{i}/mimeType"), ("UNUSED_OBJECT", 2, f"/images/{i}"),
+                 ("IMAGE_UNRECOGNIZED_FORMAT", 1, f"/images/{i}")]
+    return sorted(said)
+
+
+@pytest.mark.parametrize("suffix", [".gltf", ".glb"])
+@pytest.mark.node
+@pytest.mark.slow
+def test_khronos_validator_finds_no_error_and_only_its_missing_basisu_support(tmp_path, suffix):
+    from test_packages import _validator_report
+    issues = _validator_report(_basisu_package(tmp_path, suffix))["issues"]
+    assert issues["numErrors"] == 0, issues["messages"]
+    assert sorted((m["code"], m["severity"], m["pointer"]) for m in issues["messages"]) == unsupported_basisu(2)
