@@ -478,7 +478,7 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
     for a name made of a pattern: matc.system.atomic).  ``progress(rows_done,
     rows_total)`` is called, on the calling thread, after each band is
     evaluated (its write may still be under way).  With ``settings.shrink_constant``
-    a bake whose pixels are all equal is written as 1 x 1.  ``bands``: (the
+    a bake whose pixels are all equal is written as 1 x 1 (a .ktx2, of 4 x 4 blocks, whole).  ``bands``: (the
     engine's name, its description, the bands top to bottom as bake_bands
     yields them) computed elsewhere (matc build on a cluster) to write here."""
     context = context or BakeContext()
@@ -519,9 +519,7 @@ def bake_to_file(material: Material, settings: BakeSettings, path: str, context:
             w.close()
             value = const.value()
             width, height = settings.width, settings.height
-            # (a .ktx2 keeps its size: Basis's blocks are 4 x 4)
-            if value is not None and settings.shrink_constant and (width, height) != (1, 1) and \
-                    encoding.kind != "ktx2":
+            if value is not None and settings.shrink_constant and (width, height) != (1, 1) and encoding.kind != "ktx2":
                 width = height = 1
                 w = ImageWriter(tmp, path, encoding, settings.channels, 1, 1,
                                 {**meta, "matc:shrunk_from": f"{settings.width}x{settings.height}"})
