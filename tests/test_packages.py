@@ -383,3 +383,38 @@ def test_unwritable_directory(tmp_path):
         assert "not writable" in _refused("--gltf", locked / "m.gltf", ts, "E900")
     finally:
         locked.chmod(0o700)
+
+
+# --------------------------------------------------------------------------- an engine opens it
+
+
+GOLD = str(ROOT / "matc" / "data" / "stdlib_materials" / "gold.mat")
+
+
+@pytest.mark.slow
+def test_blender_imports_a_package_and_renders_its_material(tmp_path):
+    """bench/blender_gallery.py's scene (bench/blender_scene.py) on one material at a tiny size:
+    Blender's own glTF importer reads the package and the sphere shows its base colour (gold's
+    yellow, not the grey of a material that failed to come through)."""
+    blender = shutil.which("blender")
+    if blender is None:
+        pytest.skip("Blender is not installed (bench/blender_gallery.py's renders need it; CI has none)")
+    res = matc.bake_set(GOLD, str(tmp_path / "{material}_{map}.png"), maps=(),
+                        settings=BakeSettings(width=16, height=16, samples=1, engine="numpy"),
+                        packages={"gltf": str(tmp_path / "{material}.gltf")})
+    assert res.exit_status() == 0, res.diagnostics
+    r = subprocess.run([blender, "-b", "--factory-startup", "-noaudio", "--python",
+                        str(ROOT / "bench" / "blender_scene.py"), "--", "--environment",
+                        str(ROOT / "matc" / "data" / "environments" / "studio.exr"), "--size", "24", "--samples", "4",
+                        str(tmp_path / "renders"), str(tmp_path / "gold.gltf")],
+                       capture_output=True, text=True, timeout=600)
+    render = tmp_path / "renders" / "gold.png"
+    if r.returncode != 0 and "No module named 'numpy'" in r.stdout + r.stderr:
+        pytest.skip("Blender's glTF importer needs numpy (Debian: python3-numpy)")
+    assert r.returncode == 0 and render.is_file(), (r.stdout + r.stderr)[-3000:]
+    import OpenImageIO as oiio
+    px = np.asarray(oiio.ImageBuf(str(render)).get_pixels(oiio.FLOAT))
+    centre = px[10:14, 10:14, :3].reshape(-1, 3).mean(axis=0)
+    corner = px[:3, :3, :3].reshape(-1, 3).mean(axis=0)
+    assert centre[0] > 1.3 * centre[2] and centre[1] > 1.1 * centre[2], centre     # yellow: red, green over blue
+    assert abs(corner[0] - corner[2]) < 0.1, corner                                 # the grey studio around it
