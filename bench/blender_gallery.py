@@ -1,6 +1,6 @@
 """The gallery as an engine shows it: each stdlib material's glTF package rendered in Blender.
 
-    python bench/blender_gallery.py [--out docs/gallery] [--size 160] [--samples 16] [--bake-size 256]
+    python bench/blender_gallery.py [--out docs/gallery] [--size 160] [--samples 32] [--bake-size 256]
                                     [--blender blender] [--only NAME ...] [--keep DIR]
 
 Needs Blender (Debian 12: ``apt-get install -y --no-install-recommends blender python3-numpy``;
@@ -8,7 +8,8 @@ the glTF importer needs numpy).  For each material of every file in matc/data/st
 it bakes the glTF package (``matc bake --gltf``: albedo, and normal where it displaces; PNG
 maps) at --bake-size, then one Blender process (bench/blender_scene.py) imports each package
 with Blender's own glTF importer and renders its material on a sphere in matc's studio
-environment with Cycles on the CPU (--samples, no denoiser, --size pixels).  The sheet,
+environment with Cycles on the CPU (--samples, --size pixels; denoised where Blender has
+OpenImageDenoise, which Debian 12's has not).  The sheet,
 ``OUT/engines_blender.png``, shows each material's matc preview (OUT/NAME.png, from
 bench/make_gallery.py) on the left of its Blender render, labelled with its name.  A material
 that matc cannot package (no albedo map, say) is listed on stderr and left out of the sheet.
@@ -107,7 +108,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "docs" / "gallery"))
     ap.add_argument("--size", type=int, default=160, help="each render's side, pixels")
-    ap.add_argument("--samples", type=int, default=16, help="Cycles samples a pixel")
+    ap.add_argument("--samples", type=int, default=32, help="Cycles samples a pixel")
     ap.add_argument("--bake-size", type=int, default=256, help="the packages' maps, pixels a side")
     ap.add_argument("--blender", default="blender")
     ap.add_argument("--only", nargs="*", help="just these materials")

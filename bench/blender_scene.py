@@ -85,7 +85,7 @@ def render_settings(size: int, samples: int) -> None:
     scene.cycles.samples = samples
     scene.cycles.use_adaptive_sampling = False
     scene.cycles.seed = 0                       # the same noise each run
-    # OpenImageDenoise where this Blender was built with it (few samples stay cheap); else the noise shows
+    # OpenImageDenoise where this Blender was built with it (Debian 12's is not); else the noise shows
     denoise = bool(getattr(bpy.app.build_options, "openimagedenoise", False))
     scene.cycles.use_denoising = denoise
     if denoise:
@@ -109,8 +109,8 @@ def sphere():
     bpy.ops.mesh.primitive_uv_sphere_add(segments=96, ring_count=48, radius=1.0, location=(0.0, 0.0, 0.0))
     obj = bpy.context.active_object
     bpy.ops.object.shade_smooth()
-    # the UV seam faces away from the camera: u = 0.5 is in front, as in matc's preview
-    obj.rotation_euler = (0.0, 0.0, math.pi / 2)
+    # the UV seam (u = 0 and 1, where an untileable map's edges meet) faces away from the camera
+    obj.rotation_euler = (0.0, 0.0, -math.pi / 2)
     return obj
 
 

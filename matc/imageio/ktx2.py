@@ -28,7 +28,10 @@ orientation glTF's top-left texture origin reads).  The base level's sides
 must be multiples of 4 (Basis's blocks; KHR_texture_basisu requires it), which
 :func:`size_problems` says before a bake starts.  matc's attributes (what
 made the file) are KTX2 key/value pairs under their own names; KTXwriter
-names matc (libktx adds its own version).
+names matc (libktx adds its own version).  Basis encodes whole levels, so
+a .ktx2 is held whole while it is made: the base level at 1 byte a channel,
+the levels below as floats (a third of the base's texels), and libktx's and
+the encoder's own copies.
 """
 from __future__ import annotations
 
@@ -45,6 +48,7 @@ from matc.system.atomic import write_error
 EXTRA = "pip install 'matc[ktx]'"
 UASTC_LEVEL, ZSTD_LEVEL = 1, 10         # libktx's KTX_PACK_UASTC_LEVEL_FASTER; see the module's docstring
 BLOCK = 4
+STRIP_TEXELS = 1 << 20                  # texels of the base decoded to floats at a time
 
 
 def require_pyktx():
@@ -95,16 +99,26 @@ class Ktx2Writer:
     def write(self, y0: int, y1: int, values: np.ndarray) -> None:
         self.base[y0:y1] = values.reshape(y1 - y0, self.width, -1)
 
+    def _first_halving(self, width: int, height: int) -> np.ndarray:
+        """Level 1 in linear light, from the 8-bit base a strip of rows at a time
+        (the base is never held as floats: 12 bytes a texel)."""
+        ramp = np.arange(256, dtype=np.float64) / 255.0
+        decode = (srgb_decode_array(ramp) if self.encoding.srgb else ramp).astype(np.float32)
+        out = np.empty((height, width, self.base.shape[2]), np.float32)
+        step = max(1, STRIP_TEXELS // (2 * self.width))      # rows of level 1 a strip
+        for r0 in range(0, height, step):
+            r1 = min(height, r0 + step)
+            below = self.height if r1 == height else 2 * r1  # the last row of an odd side takes three
+            out[r0:r1] = halve(decode[self.base[2 * r0:below]], width, r1 - r0)
+        return out
+
     def levels(self) -> list:
         """The 8-bit levels, base first, down to 1 x 1."""
         from matc.imageio.mip_writer import level_sizes
         from matc.imageio.files import to_file_values
-        srgb = self.encoding.srgb
-        ramp = np.arange(256, dtype=np.float64) / 255.0
-        linear = (srgb_decode_array(ramp) if srgb else ramp).astype(np.float32)[self.base]
-        out = [self.base]
+        out, linear = [self.base], None
         for w, h in level_sizes(self.width, self.height)[1:]:
-            linear = halve(linear, w, h)
+            linear = self._first_halving(w, h) if linear is None else halve(linear, w, h)
             out.append(to_file_values(linear, self.encoding))
         return out
 
