@@ -8,7 +8,7 @@ pyproject.toml), expanded into targets.
     materials = ["*"]                        # names, or "*" for every one
     maps = ["color", "displacement"]         # output labels, or albedo, normal, height, reflection
     sizes = ["1024", "2048x1024"]
-    formats = ["exr"]                        # exr, png, tif, tiff or tx
+    formats = ["exr"]                        # exr, png, tif, tiff, tx or ktx2
     samples = 4                              # and every other matc bake option
 
 Every product of sources x materials x maps x sizes x formats is a target
