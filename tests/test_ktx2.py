@@ -199,3 +199,21 @@ def test_khronos_validator_finds_no_error_and_only_its_missing_basisu_support(tm
     issues = _validator_report(_basisu_package(tmp_path, suffix))["issues"]
     assert issues["numErrors"] == 0, issues["messages"]
     assert sorted((m["code"], m["severity"], m["pointer"]) for m in issues["messages"]) == unsupported_basisu(2)
+
+
+def test_a_build_manifest_bakes_ktx2_targets_and_packages(tmp_path):
+    needs_pyktx()
+    (tmp_path / "m").mkdir()
+    (tmp_path / "m" / "marble.mat").write_text(Path(MARBLE).read_text())
+    (tmp_path / "pkg").mkdir()
+    (tmp_path / "matc.toml").write_text(
+        '[build]\nout = "t/{material}_{map}_{size}.{ext}"\n\n'
+        '[[build.target]]\nsources = ["m/*.mat"]\nmaps = ["color"]\nsizes = ["16"]\nformats = ["ktx2"]\n'
+        'samples = 1\n\n'
+        '[[build.target]]\nsources = ["m/*.mat"]\ngltf = "pkg/{material}.gltf"\n'
+        'out = "pkg/{material}_{map}.ktx2"\nsizes = ["16"]\nsamples = 1\n')
+    r = matc("build", cwd=tmp_path, text=True)
+    assert r.returncode == 0, r.output
+    assert decoded(tmp_path / "t" / "marble_color_16x16.ktx2")[0] == 5
+    doc = json.loads((tmp_path / "pkg" / "marble.gltf").read_text())
+    assert doc["extensionsRequired"] == ["KHR_texture_basisu"]
