@@ -217,3 +217,24 @@ def test_a_build_manifest_bakes_ktx2_targets_and_packages(tmp_path):
     assert decoded(tmp_path / "t" / "marble_color_16x16.ktx2")[0] == 5
     doc = json.loads((tmp_path / "pkg" / "marble.gltf").read_text())
     assert doc["extensionsRequired"] == ["KHR_texture_basisu"]
+
+
+def test_a_set_whose_bake_fails_encodes_nothing_and_keeps_its_error(tmp_path, monkeypatch):
+    """A failed set discards its .ktx2 writers without encoding what they hold (an encode
+    would take the time of a whole texture, and its own error would hide the bake's)."""
+    pyktx = needs_pyktx()
+    import matc
+    from matc.diagnostics import diag
+    from matc.run import set_baker
+    encoded = []
+    monkeypatch.setattr(pyktx.KtxTexture2, "compress_basis", lambda self, params: encoded.append(params))
+    real = set_baker.set_bands
+
+    def one_band_then_fail(*args, **kwargs):
+        yield next(iter(real(*args, **kwargs)))
+        raise MatcError([diag("E900", "the bake stopped here")])
+    monkeypatch.setattr(set_baker, "set_bands", one_band_then_fail)
+    res = matc.bake_set(MARBLE, str(tmp_path / "{material}_{map}.ktx2"), maps=("albedo", "normal"),
+                        settings=matc.BakeSettings(width=32, height=32, samples=1))
+    assert [d.message for d in res.diagnostics if d.code == "E900"] == ["the bake stopped here"]
+    assert encoded == [] and os.listdir(tmp_path) == []

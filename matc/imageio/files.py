@@ -42,7 +42,7 @@ KINDS = {".exr": "exr", ".png": "png", ".tif": "tiff", ".tiff": "tiff", ".tx": "
 BITS = {"png": (8, 16), "tiff": (8, 16), "exr": (), "tx": (), "ktx2": (8,)}
 PIXEL_TYPES = {"png": (), "tiff": ("float",), "exr": ("half", "float"), "tx": ("half", "float"), "ktx2": ()}
 COMPRESSIONS = {"png": (), "tiff": ("zip", "none"), "exr": ("zip", "piz", "dwaa", "none"), "tx": ("zip", "none"),
-                "ktx2": ()}             # Basis's codec follows the map's role (matc.imageio.ktx2)
+                "ktx2": ()}             # always UASTC, then Zstandard (matc.imageio.ktx2 says why)
 DEFAULT_PIXEL_TYPE = {"png": "uint8", "tiff": "uint16", "exr": "half", "tx": "half", "ktx2": "uint8"}
 MIPMAPPED = ("exr", "tx")           # kinds written tiled and mip-mapped (mip_writer); .tx always is
 

@@ -361,7 +361,7 @@ def bake_set_plan(plan: SetPlan, settings: BakeSettings, options: MapOptions, pa
         except BaseException:
             for b in behind:
                 b.abandon()
-                b.writer.out.close()        # the files are discarded; their own errors do not matter
+                b.writer.abandon()          # the files are discarded; their own errors do not matter
             raise
         for b in behind:
             b.writer.close()

@@ -22,9 +22,9 @@ Samplers repeat where the set is tileable and clamp to the edge otherwise
 (a repeating sampler would blend an untileable texture's opposite edges at
 the quad's border).
 
-Maps baked to .ktx2 (Basis Universal, matc.imageio.ktx2: ETC1S for the
-albedo, UASTC for the normal map) are images of mimeType image/ktx2 that
-each texture reaches through KHR_texture_basisu's "source", with no PNG
+Maps baked to .ktx2 (Basis Universal UASTC, matc.imageio.ktx2: the albedo
+sRGB, the normal map linear) are images of mimeType image/ktx2 that each
+texture reaches through KHR_texture_basisu's "source", with no PNG
 fallback: the extension is in extensionsUsed and extensionsRequired.
 
 Bytes are deterministic: the buffer (204 bytes at most) is a base64 data URI
