@@ -200,7 +200,8 @@ class ImageWriter:
         self.own_writer = encoding.mipmap or encoding.kind == "ktx2"
         if encoding.kind == "ktx2":
             from matc.imageio.ktx2 import Ktx2Writer
-            self.out = Ktx2Writer(tmp, path, encoding, channels, width, height, meta)
+            self.out = Ktx2Writer(tmp, path, encoding, channels, width, height, meta,
+                                  lambda px: to_file_values(px, encoding))
             return
         self.spec = image_spec(encoding, channels, width, height, meta)
         if encoding.mipmap:

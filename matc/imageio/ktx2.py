@@ -36,7 +36,7 @@ the encoder's own copies.
 from __future__ import annotations
 
 import os
-from typing import Optional
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -86,13 +86,15 @@ def _vk_format(pyktx, channels: int, srgb: bool):
 
 class Ktx2Writer:
     """A .ktx2 written to ``tmp`` when it is closed: the base level's 8-bit
-    file values (matc.imageio.files.to_file_values) are gathered as the bands
-    come, then the levels are made, compressed and written (errors name
-    ``path``)."""
+    file values are gathered as the bands come, then the levels are made,
+    compressed and written (errors name ``path``).  ``encode``: linear pixels
+    to the file's values (matc.imageio.files.to_file_values for ``encoding``,
+    handed in by its ImageWriter so that neither module imports the other)."""
 
-    def __init__(self, tmp: str, path: str, encoding, channels: tuple, width: int, height: int, meta: dict):
+    def __init__(self, tmp: str, path: str, encoding, channels: tuple, width: int, height: int, meta: dict,
+                 encode: Callable[[np.ndarray], np.ndarray]):
         self.pyktx = require_pyktx()
-        self.tmp, self.path, self.encoding = tmp, path, encoding
+        self.tmp, self.path, self.encoding, self.encode = tmp, path, encoding, encode
         self.width, self.height, self.meta = width, height, meta
         self.base: Optional[np.ndarray] = np.zeros((height, width, len(channels)), np.uint8)
 
@@ -115,11 +117,10 @@ class Ktx2Writer:
     def levels(self) -> list:
         """The 8-bit levels, base first, down to 1 x 1."""
         from matc.imageio.mip_writer import level_sizes
-        from matc.imageio.files import to_file_values
         out, linear = [self.base], None
         for w, h in level_sizes(self.width, self.height)[1:]:
             linear = self._first_halving(w, h) if linear is None else halve(linear, w, h)
-            out.append(to_file_values(linear, self.encoding))
+            out.append(self.encode(linear))
         return out
 
     def _texture(self, levels: list):
