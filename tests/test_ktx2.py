@@ -179,7 +179,8 @@ def test_gltf_textures_reach_ktx2_images_through_khr_texture_basisu(tmp_path):
 
 
 #: What gltf-validator 2.0.0-dev.3.10 (the newest on npm) says of an asset whose images are KTX2,
-#: since it does not implement KHR_texture_basisu: the extension is unknown to it (info), the
+#: since it does not implement KHR_texture_basisu (KhronosGroup/glTF-Validator issue 177, open
+#: since 2022; its maintainer's "upcoming release" never came): the extension is unknown to it (info), the
 #: images' mimeType is not PNG or JPEG and their bytes are no format it reads (warnings), and the
 #: images look unused, as it does not follow the extension's source (infos).  Exactly these, for
 #: the two images; everything else of the asset it checks as usual, with no finding.
