@@ -80,8 +80,8 @@ class _Progress:
               help="Lossless zip (the default), piz or none; dwaa is lossy.  .exr takes all four, .tif and .tx "
                    "zip or none, .png none of them.")
 @click.option("--mipmap", is_flag=True,
-              help="A tiled, mip-mapped .exr, as engines and renderers stream (.tx always is); written in "
-                   "bands like any other file, at any size.")
+              help="A tiled, mip-mapped .exr, as engines and renderers stream (.tx always is; a .ktx2 holds "
+                   "its levels either way); written in bands like any other file, at any size.")
 @click.option("--engine", default="auto", show_default=True, help=run.engine_help())
 @click.option("--scene", type=click.Path(dir_okay=False), help="A scene file (JSON): see matc-bake(1).")
 @click.option("--layer", "layers", multiple=True, metavar="NAME=SOURCE",
