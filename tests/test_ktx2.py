@@ -105,6 +105,7 @@ def test_materialx_refuses_ktx2_maps(tmp_path):
 # --------------------------------------------------------------------------- with libktx
 
 
+@pytest.mark.ktx
 def test_maps_read_back_with_libktx_within_uastc_error_of_the_png(tmp_path):
     needs_pyktx()
     bake_set(tmp_path, "ktx2", "albedo", "normal", "height")
@@ -121,6 +122,7 @@ def test_maps_read_back_with_libktx_within_uastc_error_of_the_png(tmp_path):
     assert raw[:12] == b"\xabKTX 20\xbb\r\n\x1a\n" and int.from_bytes(raw[44:48], "little") == 2    # Zstandard
 
 
+@pytest.mark.ktx
 def test_each_level_is_the_box_mean_of_the_one_above_in_linear_light(tmp_path):
     needs_pyktx()
     from matc.srgb import srgb_decode_array, srgb_encode
@@ -134,6 +136,7 @@ def test_each_level_is_the_box_mean_of_the_one_above_in_linear_light(tmp_path):
         within_uastc_error(decoded(tmp_path / "marble_albedo.ktx2", level)[-1], want)
 
 
+@pytest.mark.ktx
 def test_a_ktx2_is_deterministic(tmp_path):
     needs_pyktx()
     for d in ("a", "b"):
@@ -142,6 +145,7 @@ def test_a_ktx2_is_deterministic(tmp_path):
     assert (tmp_path / "a" / "marble_albedo.ktx2").read_bytes() == (tmp_path / "b" / "marble_albedo.ktx2").read_bytes()
 
 
+@pytest.mark.ktx
 def test_a_failed_encode_leaves_no_file_and_names_the_output(tmp_path, monkeypatch):
     pyktx = needs_pyktx()
 
@@ -154,6 +158,7 @@ def test_a_failed_encode_leaves_no_file_and_names_the_output(tmp_path, monkeypat
     assert os.listdir(tmp_path) == []                   # nor a temporary file
 
 
+@pytest.mark.ktx
 def test_an_output_that_is_an_input_is_refused(tmp_path):
     needs_pyktx()
     src = tmp_path / "m.ktx2"
@@ -169,6 +174,7 @@ def _basisu_package(tmp_path, suffix):
     return tmp_path / f"marble{suffix}"
 
 
+@pytest.mark.ktx
 def test_gltf_textures_reach_ktx2_images_through_khr_texture_basisu(tmp_path):
     doc = json.loads(_basisu_package(tmp_path, ".gltf").read_text())
     assert doc["extensionsUsed"] == doc["extensionsRequired"] == ["KHR_texture_basisu"]
@@ -192,6 +198,7 @@ def unsupported_basisu(images: int) -> list:
     return sorted(said)
 
 
+@pytest.mark.ktx
 @pytest.mark.parametrize("suffix", [".gltf", ".glb"])
 @pytest.mark.node
 @pytest.mark.slow
@@ -202,6 +209,7 @@ def test_khronos_validator_finds_no_error_and_only_its_missing_basisu_support(tm
     assert sorted((m["code"], m["severity"], m["pointer"]) for m in issues["messages"]) == unsupported_basisu(2)
 
 
+@pytest.mark.ktx
 def test_a_build_manifest_bakes_ktx2_targets_and_packages(tmp_path):
     needs_pyktx()
     (tmp_path / "m").mkdir()
@@ -220,6 +228,7 @@ def test_a_build_manifest_bakes_ktx2_targets_and_packages(tmp_path):
     assert doc["extensionsRequired"] == ["KHR_texture_basisu"]
 
 
+@pytest.mark.ktx
 def test_a_set_whose_bake_fails_encodes_nothing_and_keeps_its_error(tmp_path, monkeypatch):
     """A failed set discards its .ktx2 writers without encoding what they hold (an encode
     would take the time of a whole texture, and its own error would hide the bake's)."""
