@@ -45,8 +45,9 @@ class _Progress:
                                                 only_values=("half", "float")),))
 @click.argument("file", type=click.Path(allow_dash=True))
 @click.option("-o", "--output", "out", required=True, type=click.Path(dir_okay=False),
-              help="The texture to write: .exr (half/float), .png (8/16-bit), .tif/.tiff (8/16-bit or float) or "
-                   ".tx (a tiled, mip-mapped texture); with --map a pattern of {material} and {map} "
+              help="The texture to write: .exr (half/float), .png (8/16-bit), .tif/.tiff (8/16-bit or float), "
+                   ".tx (a tiled, mip-mapped texture) or .ktx2 (Basis Universal UASTC with its mip chain, for "
+                   "GPUs; needs matc[ktx]); with --map a pattern of {material} and {map} "
                    "(out/{material}_{map}.png).")
 @click.option("-m", "--material", "materials", multiple=True,
               help="Which material of FILE (needed when it has several; with --map repeatable, and every "
@@ -79,8 +80,8 @@ class _Progress:
               help="Lossless zip (the default), piz or none; dwaa is lossy.  .exr takes all four, .tif and .tx "
                    "zip or none, .png none of them.")
 @click.option("--mipmap", is_flag=True,
-              help="A tiled, mip-mapped .exr, as engines and renderers stream (.tx always is); written in "
-                   "bands like any other file, at any size.")
+              help="A tiled, mip-mapped .exr, as engines and renderers stream (.tx always is; a .ktx2 holds "
+                   "its levels either way); written in bands like any other file, at any size.")
 @click.option("--engine", default="auto", show_default=True, help=run.engine_help())
 @click.option("--scene", type=click.Path(dir_okay=False), help="A scene file (JSON): see matc-bake(1).")
 @click.option("--layer", "layers", multiple=True, metavar="NAME=SOURCE",
