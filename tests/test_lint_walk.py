@@ -465,3 +465,22 @@ def test_a_relative_xdg_cache_home_is_ignored(tmp_path, xdg):
     assert r.returncode == 0 and "[W402]" in r.stdout, r.stderr
     assert sorted(p.name for p in proj.iterdir()) == ["a.mat"]              # nothing made in the linted tree
     assert len(entries(home / ".cache" / "matc")) == 1
+
+
+def test_an_imported_file_is_parsed_once_a_run(tmp_path, monkeypatch):
+    # Forty files importing common.mat: one parse of common.mat in the run
+    # (the linter's shared work), and the findings those files get alone.
+    import matc.frontend.loader as loader
+    import matc.compiler as compiler
+    monkeypatch.setattr(compiler, "PARALLEL_LINT_MIN_FILES", 10 ** 9)     # count in this process
+    body = 'import "common.mat"\nmaterial m{i} {{ output color(front: light() * {i}) }}\n'
+    for i in range(40):
+        (tmp_path / f"m{i}.mat").write_text(body.format(i=i))
+    parsed = []
+    real_parse = loader.parse
+    monkeypatch.setattr(loader, "parse", lambda text, name="<input>": (parsed.append(name), real_parse(text, name))[1])
+    together = api.lint([str(tmp_path)])
+    assert sum(Path(n).name == "common.mat" for n in parsed) == 1, parsed
+    alone = api.lint([str(tmp_path / "m7.mat")])
+    mine = [d for d in together.diagnostics if d.span and d.span.file.endswith("m7.mat")]
+    assert [(d.code, d.span.line) for d in mine] == [(d.code, d.span.line) for d in alone.diagnostics]
