@@ -41,11 +41,11 @@ class Env:
 class Builder:
     """Fragments under construction.  Placeholder ids (negative) stand for bindings."""
 
-    _serial = 0
-
     def __init__(self, scratch: bool = False, on_full=None):
-        Builder._serial += 1
-        self.serial = Builder._serial     # thunk caches are keyed by this, never by id()
+        # Thunk caches are keyed by this token, never by id(self): a cache holds
+        # the token, so it is never reused while any cache could meet it again
+        # (an id is, once the builder is freed), and no counter outlives the run.
+        self.serial = object()
         self.fragments: dict[int, ir.Fragment] = {}
         self.next_id = 1
         self.scratch = scratch
