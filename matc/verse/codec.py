@@ -16,7 +16,8 @@ from typing import Optional, Union
 
 from matc.backends.wire import CMD_FRAGMENT_CREATE, CMD_NODE_CREATE, NODE_TYPE_MATERIAL
 from matc.diagnostics import Diagnostic, Severity
-from matc.readers.wire import FragmentCommand, fragment_command_length, read_fragment_command
+from matc.ir.fragments import Fragment
+from matc.readers.wire import fragment_command_length, read_fragment_command
 
 CMD_CONNECT, CMD_ACCEPT, CMD_TERMINATE = 0, 1, 2
 CMD_ERROR_MESSAGE = 6
@@ -128,12 +129,23 @@ class NodeNamed:
     name: str
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class FragmentSet:
-    """An m_fragment_create (``command.fragment`` set) or destroy as received;
-    ``raw``: its bytes, what read-back compares bit for bit."""
-    command: FragmentCommand
+    """An m_fragment_create (``fragment`` set) or destroy (``fragment`` None)
+    as received; ``raw``: its bytes, what read-back compares bit for bit.
+    Plain slots, not frozen: a push makes one per fragment echoed."""
+    node_id: int
+    frag_id: int
+    fragment: Optional[Fragment]
     raw: bytes
+
+
+@dataclass(frozen=True)
+class Taken:
+    """``count`` echoes the caller of read_body stored in place (``taken``):
+    one event per datagram, so that the datagram is acknowledged as one that
+    carried commands."""
+    count: int
 
 
 @dataclass(frozen=True)
@@ -148,7 +160,7 @@ class Ignored:
     cmd: int
 
 
-Event = Union[Ack, Nak, NodeCreated, NodeDestroyed, NodeNamed, FragmentSet, Terminated, Ignored]
+Event = Union[Ack, Nak, NodeCreated, NodeDestroyed, NodeNamed, FragmentSet, Taken, Terminated, Ignored]
 
 
 class _Short(Exception):
@@ -194,7 +206,7 @@ def bad_data(source: str, message: str) -> Diagnostic:
 
 
 def read_body(data: bytes, *, source: str = "server", start: int = 4,
-              known=None, skip=None) -> tuple[list[Event], list[Diagnostic]]:
+              known=None, skip=None, taken=None) -> tuple[list[Event], list[Diagnostic]]:
     """The commands of one decrypted datagram (``data``: the whole datagram,
     its id first).  Never raises; what cannot be read is reported (W942) and
     ends the body.  ``known(address)``: the (bytes, Fragment) pairs matc sent
@@ -202,24 +214,38 @@ def read_body(data: bytes, *, source: str = "server", start: int = 4,
     of exactly those bytes is taken as that fragment without decoding again
     (they were encoded from a checked graph), anything else is read with the
     reader's checks.  ``skip(node_id)``: true for a node whose fragments the
-    caller does not keep; they are stepped over, not decoded."""
+    caller does not keep; they are stepped over, not decoded.  ``taken(data,
+    at)``: the caller takes the m_fragment_create at ``at`` itself (an echo
+    it recognises) and says where it ends, or None; asked only until the
+    first event other than an ACK or NAK, so that what the caller takes
+    never overtakes an event it has still to apply."""
     events: list[Event] = []
     diags: list[Diagnostic] = []
     b = _Body(data, start)
-    while b.pos < len(data):
+    end = len(data)
+    took = 0
+    while b.pos < end:
         at = b.pos
-        cmd = b.u8()
+        cmd = data[at]
+        b.pos = at + 1
         try:
             ev = None
-            if cmd == CMD_FRAGMENT_CREATE and skip is not None and len(data) >= at + 5 \
-                    and skip(_U32.unpack(data[at + 1:at + 5])[0]):
-                n = fragment_command_length(data, at)
-                if n is None:
-                    raise _Short()
-                b.pos = at + n
-                ev = Ignored(cmd)
-            if ev is None and known is not None and cmd == CMD_FRAGMENT_CREATE:
-                ev = _echo(b, data, at, known)
+            if cmd == CMD_FRAGMENT_CREATE:
+                # the echo of what matc sent first: most of a push's traffic
+                if taken is not None:
+                    done = taken(data, at)
+                    if done is not None:
+                        b.pos = done
+                        took += 1
+                        continue
+                if known is not None:
+                    ev = _echo(b, data, at, known)
+                if ev is None and skip is not None and end >= at + 5 and skip(_U32.unpack_from(data, at + 1)[0]):
+                    n = fragment_command_length(data, at)
+                    if n is None:
+                        raise _Short()
+                    b.pos = at + n
+                    ev = Ignored(cmd)
             if ev is None:
                 ev = _read_command(b, cmd, data, at, source, diags)
         except _Short:
@@ -231,6 +257,10 @@ def read_body(data: bytes, *, source: str = "server", start: int = 4,
                                       f"carry no length, so the remaining {len(data) - at} bytes are dropped"))
             break
         events.append(ev)
+        if taken is not None and not isinstance(ev, (Ack, Nak)):
+            taken = None
+    if took:
+        events.append(Taken(took))
     return events, diags
 
 
@@ -238,8 +268,7 @@ def _echo(b: _Body, data: bytes, at: int, known) -> Optional[Event]:
     for raw, frag in known(data[at:at + 7]):
         if data.startswith(raw, at):
             b.pos = at + len(raw)
-            return FragmentSet(FragmentCommand(_U32.unpack(raw[1:5])[0], _U16.unpack(raw[5:7])[0], frag, b.pos),
-                               raw)
+            return FragmentSet(int.from_bytes(raw[1:5], "big"), int.from_bytes(raw[5:7], "big"), frag, raw)
     return None
 
 
@@ -262,7 +291,7 @@ def _read_command(b: _Body, cmd: int, data: bytes, at: int, source: str, diags) 
             raise _Short()
         diags.extend(got.diagnostics)
         b.pos = got.end
-        return FragmentSet(got, bytes(data[at:got.end]))
+        return FragmentSet(got.node_id, got.frag_id, got.fragment, bytes(data[at:got.end]))
     if cmd == CMD_TERMINATE:
         return Terminated(b.string(LONG_NAME_SIZE))
     if cmd == CMD_ERROR_MESSAGE:

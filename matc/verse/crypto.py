@@ -7,6 +7,7 @@ The client makes a fresh key pair on every connect, as the reference does.
 """
 from __future__ import annotations
 
+import functools
 import secrets
 
 KEY_BYTES = 64                 # 512 bits
@@ -84,14 +85,20 @@ def xor_body(datagram: bytes, key: bytes) -> bytes:
     if len(datagram) <= 4:
         return bytes(datagram)
     packet_id = int.from_bytes(datagram[:4], "big")
-    off = key[packet_id % KEY_BYTES]
-    stream = _keystream(key, off, len(datagram))
-    body = int.from_bytes(datagram[4:], "big") ^ int.from_bytes(stream[4:], "big")
-    return datagram[:4] + body.to_bytes(len(datagram) - 4, "big")
+    n = len(datagram) - 4
+    stream = _keystream(key, key[packet_id % KEY_BYTES], max(n, _STREAM) // KEY_BYTES + 1)
+    # one big-integer XOR per datagram, never a Python loop over its bytes
+    body = int.from_bytes(datagram[4:], "big") ^ int.from_bytes(stream[:n], "big")
+    return datagram[:4] + body.to_bytes(n, "big")
 
 
-def _keystream(key: bytes, off: int, length: int) -> bytes:
-    # byte j (j >= 4) of the datagram is XORed with K[(j + off) mod 64]
-    rot = key[off % KEY_BYTES:] + key[:off % KEY_BYTES]
-    reps = length // KEY_BYTES + 1
-    return (rot * reps)[:length]
+_STREAM = 1500                 # a datagram's most bytes: one cached stream per offset covers any
+
+
+@functools.lru_cache(maxsize=256)
+def _keystream(key: bytes, off: int, repeats: int) -> bytes:
+    """The key bytes that datagram bytes 4.. are XORed with (byte j with
+    K[(j + off) mod 64]), ``repeats`` times 64 of them: made once per key and
+    offset (a session has 64 offsets), not once per datagram."""
+    start = (4 + off) % KEY_BYTES
+    return (key[start:] + key[:start]) * repeats

@@ -7,6 +7,7 @@ does the I/O and calls these.
 from __future__ import annotations
 
 import struct
+import time
 from collections import deque
 from dataclasses import dataclass
 
@@ -15,7 +16,9 @@ from matc.verse import codec
 MAX_DATAGRAM = 1500
 WINDOW_BYTES = 100_000      # unacknowledged command bytes in flight, as the reference
 RESEND_AFTER = 0.6          # s without an ACK (at least; 6 round trips) before a datagram's commands go again
+LOSSY_FOR = 1.0             # s after the last gap, NAK or timed-out datagram that the path still counts as lossy
 ACK_REPEATS = 3
+MAX_COMMAND = MAX_DATAGRAM - 4 - 15         # room left for the packet id and three ACKs
 U32 = struct.Struct(">I")
 
 
@@ -41,7 +44,7 @@ class Packets:
 
     def __init__(self):
         self.stats = Stats()
-        self.lossy = False                  # a gap or NAK seen: keep to the strict window
+        self.lossy_until = 0.0              # monotonic time until which the path counts as lossy
         self.out_id = 2
         self.in_expected = 2
         self.seen_data = False
@@ -56,13 +59,32 @@ class Packets:
 
     def send(self, command: bytes) -> None:
         """Queue one command; a newer one with the same address replaces it."""
-        if len(command) > MAX_DATAGRAM - 4 - 15:
-            raise ValueError("command too long for a datagram")
-        addr = codec.address(command)
-        self._gen += 1
-        if addr is not None:
-            self.generation[addr] = self._gen
-        self.queue.append((addr, self._gen, command))
+        self.send_many((command,))
+
+    def send_many(self, commands) -> None:
+        """Queue ``commands`` in order, each encoded once; per command only its
+        address is taken (a fragment's is its first 7 bytes, inline: a push of
+        65,000 fragments passes here 65,000 times)."""
+        gen, generation, append = self._gen, self.generation, self.queue.append
+        fragment, address = codec.CMD_FRAGMENT_CREATE, codec.address
+        for command in commands:
+            if len(command) > MAX_COMMAND:
+                raise ValueError("command too long for a datagram")
+            gen += 1
+            addr = command[:7] if command[0] == fragment else address(command)
+            if addr is not None:
+                generation[addr] = gen
+            append((addr, gen, command))
+        self._gen = gen
+
+    @property
+    def lossy(self) -> bool:
+        """A gap, NAK or timed-out datagram within the last LOSSY_FOR s: the
+        sender keeps to the strict window while it is, the full one after."""
+        return time.monotonic() < self.lossy_until
+
+    def _lost(self, now: float) -> None:
+        self.lossy_until = now + LOSSY_FOR
 
     @property
     def idle(self) -> bool:
@@ -87,6 +109,25 @@ class Packets:
             self.unacked_bytes += size
             self.stats.command_bytes_out += size
         return U32.pack(pid) + body
+
+    def _fill(self, body: bytearray) -> list:
+        """Move queued commands into ``body`` while they fit in one datagram and
+        the window: the commands carried.  Replaced ones are dropped here."""
+        queue, generation, carried = self.queue, self.generation, []
+        room = min(MAX_DATAGRAM - 4, WINDOW_BYTES - self.unacked_bytes)
+        size = len(body)
+        while queue:
+            addr, gen, cmd = item = queue[0]
+            if addr is not None and generation.get(addr) != gen:
+                queue.popleft()             # a newer command to the same address replaced it
+                continue
+            if size + len(cmd) > room:
+                break
+            queue.popleft()
+            size += len(cmd)
+            carried.append(item)
+        body += b"".join(c for _, _, c in carried)
+        return carried
 
     def _due_naks(self, now: float) -> list[int]:
         return [p for p, (t, _) in self.naks.items() if t <= now]
@@ -115,6 +156,7 @@ class Packets:
         after = min(max(RESEND_AFTER, 6 * self.rtt), 3.0)
         for pid in [p for p, s in self.unacked.items() if now - s.at > after]:
             self.stats.resent += 1
+            self._lost(now)
             self._requeue(self.unacked.pop(pid))
 
     def _count_in(self, pid: int, now: float) -> None:
@@ -126,7 +168,7 @@ class Packets:
             # NAK for an id never sent is ignored, so ask, but it is no loss.
             if not (first and missing == 2):
                 self.stats.gaps_in += 1
-                self.lossy = True
+                self._lost(now)
             self.naks[missing] = (now, 3)
         self.in_expected = pid + 1
         self.naks.pop(pid, None)
@@ -144,7 +186,7 @@ class Packets:
                     self.rtt = 0.875 * self.rtt + 0.125 * (now - sent.at)
             elif isinstance(ev, codec.Nak):
                 self.stats.naks_in += 1
-                self.lossy = True
+                self._lost(now)
                 sent = self.unacked.pop(ev.packet_id, None)
                 if sent is not None:
                     self._requeue(sent)

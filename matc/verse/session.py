@@ -58,6 +58,7 @@ class Session:
         self.terminated: Optional[str] = None
         self.on_fragment: Optional[Callable] = None
         transport.known = self._known
+        transport.taken = self._take_echo
         transport.skip = self._skip
 
     def _skip(self, node_id: int) -> bool:
@@ -68,15 +69,22 @@ class Session:
         node = self.nodes.get(int.from_bytes(address[1:5], "big"))
         if node is None:
             return ()
-        fid = int.from_bytes(address[5:7], "big")
-        sent = node.ours.get(fid)
-        expected = node.expect.get(fid)
-        if not sent:
-            return (expected,) if expected is not None else ()
-        got = [x for x in sent if x[1] is not None]       # creates (a destroy has no fragment)
-        if expected is not None:
-            got.append(expected)
-        return got
+        return _candidates(node, int.from_bytes(address[5:7], "big"))
+
+    def _take_echo(self, data: bytes, at: int) -> Optional[int]:
+        """The m_fragment_create at ``data[at]`` if it is the echo of one matc
+        sent to a subscribed node: stored at once, without an event or a
+        decode (a push's echoes are nearly all its traffic); where it ends.
+        None: not such an echo, read it the general way."""
+        node = self.nodes.get(int.from_bytes(data[at + 1:at + 5], "big"))
+        if node is None or not node.subscribed or node.listing:
+            return None
+        fid = int.from_bytes(data[at + 5:at + 7], "big")
+        for raw, frag in _candidates(node, fid):
+            if data.startswith(raw, at):
+                self._store(node, fid, raw, frag)
+                return at + len(raw)
+        return None
 
     # ------------------------------------------------------------------ plumbing
 
@@ -121,7 +129,9 @@ class Session:
         return len(events)
 
     def _apply(self, ev) -> None:
-        if isinstance(ev, codec.NodeCreated):
+        if isinstance(ev, codec.FragmentSet):         # most of what arrives, so asked first
+            self._fragment(ev)
+        elif isinstance(ev, codec.NodeCreated):
             if ev.node_type != NODE_TYPE_MATERIAL or ev.node_id in self.nodes:
                 return
             if ev.owner == codec.OWNER_MINE and not self.creating and self.indexed:
@@ -137,13 +147,11 @@ class Session:
             node = self.nodes.get(ev.node_id)
             if node is not None:
                 node.name = ev.name
-        elif isinstance(ev, codec.FragmentSet):
-            self._fragment(ev)
         elif isinstance(ev, codec.Terminated):
             self.terminated = ev.message or "no reason given"
 
     def _fragment(self, ev: codec.FragmentSet) -> None:
-        c = ev.command
+        c = ev
         node = self.nodes.get(c.node_id)
         if node is None or not node.subscribed:
             return
@@ -152,25 +160,30 @@ class Session:
                                                f"node {c.node_id} sent fragment id 0xFFFF, which names no "
                                                "slot; ignored"))
             return
-        raw = ev.raw if c.fragment is not None else None
+        self._store(node, c.frag_id, ev.raw if c.fragment is not None else None, c.fragment)
+
+    def _store(self, node: MaterialNode, fid: int, raw: Optional[bytes], fragment: Optional[Fragment]) -> None:
+        """What the server says fragment ``fid`` of ``node`` now is (``raw``
+        None: destroyed); an echo of ours settles what we sent, anything else
+        is another client's change."""
         if raw is None:
-            node.slots.pop(c.frag_id, None)
-            node.fragments.pop(c.frag_id, None)
+            node.slots.pop(fid, None)
+            node.fragments.pop(fid, None)
         else:
-            node.slots[c.frag_id] = raw
-            node.fragments[c.frag_id] = c.fragment
-            if c.frag_id > node.high:
-                node.high = c.frag_id
+            node.slots[fid] = raw
+            node.fragments[fid] = fragment
+            if fid > node.high:
+                node.high = fid
         node.changed_at = time.monotonic()
-        sent = node.ours.get(c.frag_id)
+        sent = node.ours.get(fid)
         for i, (cmd, _) in enumerate(sent or ()):
             if cmd == raw:
                 del sent[:i + 1]        # ours, and what we sent before it
                 break
         else:
-            node.foreign.append((c.frag_id, raw))
+            node.foreign.append((fid, raw))
         if self.on_fragment is not None:
-            self.on_fragment(node, c.frag_id, raw)
+            self.on_fragment(node, fid, raw)
 
     def wait(self, done: Callable[[], bool], what: str, limit: Optional[float] = None) -> None:
         """Pump until ``done()``; E940 naming ``what`` after ``limit`` s (the timeout)."""
@@ -280,8 +293,15 @@ class Session:
                       fragment: Optional[Fragment] = None) -> None:
         """An m_fragment_create (``command``, its bytes, made from ``fragment``)
         or, with None, a destroy."""
-        node.ours.setdefault(frag_id, []).append((command, fragment))
-        self.transport.send(command if command is not None else codec.fragment_destroy(node.node_id, frag_id))
+        self.send_fragments(node, ((frag_id, command, fragment),))
+
+    def send_fragments(self, node: MaterialNode, items) -> None:
+        """send_fragment of each (frag id, command or None, fragment), queued at once."""
+        ours, commands = node.ours, []
+        for frag_id, command, fragment in items:
+            ours.setdefault(frag_id, []).append((command, fragment))
+            commands.append(command if command is not None else codec.fragment_destroy(node.node_id, frag_id))
+        self.transport.send_many(commands)
 
     def read_back(self, nodes: list, agreed: Callable[[], bool], limit: Optional[float] = None) -> None:
         """Fresh subscriptions: forget the mirrors and let the server send all
@@ -302,6 +322,21 @@ class Session:
             # silence, so that a dump that pauses (a loaded server) is not cut short
             if self.settled() and (agreed() or quiet > READ_BACK_QUIET):
                 return
+
+
+def _candidates(node: MaterialNode, fid: int):
+    """The (bytes, Fragment) an echo of fragment ``fid`` may be: the creates
+    matc sent and has not seen echoed, and the layout pushed."""
+    sent = node.ours.get(fid)
+    expected = node.expect.get(fid)
+    if not sent:
+        return (expected,) if expected is not None else ()
+    if len(sent) == 1 and sent[0][1] is not None and (expected is None or expected[0] == sent[0][0]):
+        return sent                 # one create in flight: a push's common case
+    got = [x for x in sent if x[1] is not None]       # creates (a destroy has no fragment)
+    if expected is not None:
+        got.append(expected)
+    return got
 
 
 def foreign_edit(node: MaterialNode, frag_ids: list[int], what: str) -> Diagnostic:

@@ -22,6 +22,7 @@ from matc.verse.session import TABLE_STEP, MaterialNode, Session
 from matc.verse.transport import fail
 
 MAX_ROUNDS = 8           # passes of send, settle and read back before E943
+CHUNK = 1024             # commands queued at a time: the lossy check comes between chunks
 
 
 @dataclass
@@ -138,25 +139,37 @@ def _ids(ids: list[int]) -> str:
 
 
 def _send_round(session: Session, node: MaterialNode, layout: Layout) -> int:
-    """One pass of creates (in id order, never further past the server's
-    table than it accepts in place) and destroys; the number of commands."""
+    """One pass of creates (in id order) and destroys; the number of commands.
+    While the path is clean they go CHUNK at a time with a full window; while
+    it is lossy, no id goes further past the server's known table than it
+    accepts in place (a datagram lost ahead of later ones would otherwise let
+    an id land 32 or more past the table: renumbered, or the reference
+    server's overflow)."""
     create, destroy = differences(layout, node.slots)
     t = session.transport
-    sent = 0
-    for fid in create:
-        # On a lossy path commands may arrive out of order; keep each id within
-        # 32 of the table the server is known to have, so none is renumbered.
+    i = 0
+    while i < len(create):
         if t.lossy:
-            session.wait(lambda: fid < node.table_size() + TABLE_STEP - 1,
+            session.wait(lambda: not t.lossy or create[i] < _in_place_below(node),
                          "waiting for the server's table to grow", session.timeout)
-        session.send_fragment(node, fid, layout.slots[fid], layout.fragments[fid])
-        sent += 1
-        if len(t.queue) > 64:
-            session.pump(0)
-    for fid in destroy:
-        session.send_fragment(node, fid, None)
-        sent += 1
-    return sent
+        if t.lossy:
+            below = _in_place_below(node)
+            n = next((k for k in range(i, min(i + CHUNK, len(create))) if create[k] >= below), None)
+            take = create[i:max(n or min(i + CHUNK, len(create)), i + 1)]
+        else:
+            take = create[i:i + CHUNK]
+        session.send_fragments(node, [(f, layout.slots[f], layout.fragments[f]) for f in take])
+        i += len(take)
+        while len(t.queue) >= CHUNK:        # what the window holds back: wait for ACKs, not a sleep
+            session.pump(0.01)
+    session.send_fragments(node, [(f, None, None) for f in destroy])
+    return len(create) + len(destroy)
+
+
+def _in_place_below(node: MaterialNode) -> int:
+    """Ids below this the server stores where they are sent (its table, grown
+    32 slots at a time, takes an id up to 31 past its end)."""
+    return node.table_size() + TABLE_STEP - 1
 
 
 def _settle(session: Session, work: list, limit: float) -> None:

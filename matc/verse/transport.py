@@ -57,6 +57,7 @@ class Transport(Packets):
         self.closed = False
         self.known = None                   # set by the session: what it sent, to recognise echoes
         self.skip = None                    # set by the session: nodes whose fragments it does not keep
+        self.taken = None                   # set by the session: stores an echo of its own in place
 
     def _open_socket(self) -> socket.socket:
         """A UDP socket on a fresh ephemeral port, connected to the server (so
@@ -136,17 +137,7 @@ class Transport(Packets):
                 return
             body = bytearray()
             self._control_into(body, now)
-            carried = []
-            while self.queue and self.unacked_bytes + len(body) < WINDOW_BYTES:
-                addr, gen, cmd = self.queue[0]
-                if not self._current(addr, gen):
-                    self.queue.popleft()
-                    continue
-                if 4 + len(body) + len(cmd) > MAX_DATAGRAM:
-                    break
-                self.queue.popleft()
-                body += cmd
-                carried.append((addr, gen, cmd))
+            carried = self._fill(body)
             self._datagram(bytes(body), carried, now)
             if not carried:
                 return
@@ -164,10 +155,11 @@ class Transport(Packets):
         the commands that arrived (codec events, ACK/NAK handled here)."""
         self.flush()
         events = []
-        for dgram in self.recv_ready(wait):
+        got = self.recv_ready(wait)
+        for dgram in got:
             events.extend(self._receive(dgram))
-        if events:
-            self.flush()
+        if got:
+            self.flush()                # ACKs may have opened the window
         return events
 
     def _receive(self, dgram: bytes) -> list:
@@ -187,7 +179,8 @@ class Transport(Packets):
             return []
         now = time.monotonic()
         self._count_in(pid, now)
-        events, diags = codec.read_body(data, source=self.peer_text, known=self.known, skip=self.skip)
+        events, diags = codec.read_body(data, source=self.peer_text, known=self.known, skip=self.skip,
+                                           taken=self.taken)
         self.diagnostics.extend(diags)
         return self._settle(pid, events, now)
 

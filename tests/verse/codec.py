@@ -41,6 +41,7 @@ DESTROY_TYPE = 255          # any fragment type above 15 means destroy; 255 is w
 RAMP_MAX_POINTS = 48
 
 U8, U16, U32 = struct.Struct(">B"), struct.Struct(">H"), struct.Struct(">I")
+FRAGMENT_HEAD = struct.Struct(">IHB")       # m_fragment_create after its command byte: node, fragment id, type
 
 
 class Malformed(ValueError):
@@ -192,6 +193,10 @@ class Reader:
 
     def u8(self) -> int:
         return self.take(1)[0]
+
+    def unpack(self, layout: struct.Struct) -> tuple:
+        """Several fixed fields at once (a fragment's ids and type: one call per command, not three)."""
+        return layout.unpack(self.take(layout.size))
 
     def u16(self) -> int:
         return U16.unpack(self.take(2))[0]

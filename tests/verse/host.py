@@ -108,9 +108,9 @@ class Session:
     in_expected: int = 2
     out_next: int = 2
     stage_sent: float = 0.0
-    queue: collections.deque = field(default_factory=collections.deque)     # (seq, command, alone)
+    queue: collections.deque = field(default_factory=collections.deque)     # (seq, command, alone, address)
     latest: dict = field(default_factory=dict)      # address -> seq of the newest command for it
-    unacked: dict = field(default_factory=dict)     # packet id -> (sent at, [(seq, command, alone)], bytes)
+    unacked: dict = field(default_factory=dict)     # packet id -> (sent at, [queue items], bytes)
     unacked_bytes: int = 0
     acks: list = field(default_factory=list)        # ACK/NAK commands waiting to go out
     acks_since: float = 0.0
@@ -582,7 +582,7 @@ class VerseHost:
             node_id, text = r.u32(), r.string(512)
             self._name_set(node_id, text)
         elif cmd == codec.M_FRAGMENT:
-            node_id, frag_id, ftype = r.u32(), r.u16(), r.u8()
+            node_id, frag_id, ftype = r.unpack(codec.FRAGMENT_HEAD)
             if ftype > 15:
                 name = "m_fragment_destroy"
                 self._fragment_destroy(node_id, frag_id)
@@ -689,12 +689,10 @@ class VerseHost:
         s.seq += 1
         address = ("alone", s.seq) if alone else codec.address_of(command)
         s.latest[address] = s.seq
-        s.queue.append((s.seq, command, alone))
+        s.queue.append((s.seq, command, alone, address))      # the address taken once, not at every look
 
     def _stale(self, s: Session, item) -> bool:
-        seq, command, alone = item
-        address = ("alone", seq) if alone else codec.address_of(command)
-        return s.latest.get(address) != seq
+        return s.latest.get(item[3]) != item[0]
 
     def _acked(self, s: Session, pid: int) -> None:
         entry = s.unacked.pop(pid, None)
@@ -703,7 +701,7 @@ class VerseHost:
             s.unacked_bytes -= entry[2]
             for item in entry[1]:
                 if not self._stale(s, item):
-                    s.latest.pop(codec.address_of(item[1]) if not item[2] else ("alone", item[0]), None)
+                    s.latest.pop(item[3], None)
 
     def _requeue(self, s: Session, pid: int, naks_too: bool = True) -> None:
         """Queue a datagram's commands again (NAKed, or not acknowledged in time); its own
@@ -758,7 +756,7 @@ class VerseHost:
             for nak in (a for a in acks if a[0] == codec.NAK):
                 s.seq += 1
                 s.latest[nak] = s.seq
-                items.append((s.seq, nak, False))
+                items.append((s.seq, nak, False, nak))
             self._send_datagram(s, b"".join(acks) + bytes(body), items, now)
 
     def _send_datagram(self, s: Session, body: bytes, items: list, now: float, encrypt: bool = True) -> None:
@@ -847,7 +845,10 @@ def main(argv=None) -> int:
     host = VerseHost(args.port, accounts=accounts, mode=args.mode).start()
     print(f"verse test host on {host.server}", flush=True)
     try:
-        host.wait_until(lambda h: False, args.seconds if args.seconds is not None else 1e9)
+        # plain sleeps: wait_until would wake at every datagram the host handles
+        end = None if args.seconds is None else time.monotonic() + args.seconds
+        while end is None or time.monotonic() < end:
+            time.sleep(1.0 if end is None else max(0.0, min(1.0, end - time.monotonic())))
     except KeyboardInterrupt:
         pass
     finally:
