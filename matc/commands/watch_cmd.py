@@ -1,7 +1,6 @@
 """matc watch: push a material, then on every save send only the difference."""
 from __future__ import annotations
 
-import os
 import time
 
 import click
@@ -9,8 +8,6 @@ import click
 from matc.commands.common import show
 from matc.commands.options import color_option
 from matc.commands.verse_common import compile_materials, open_session, server_options
-
-POLL = 0.02        # s between looks at the file (and turns of the session)
 
 
 @click.command("watch")
@@ -57,17 +54,18 @@ class _Watcher:
         click.echo(f"matc watch: {text}", err=True)
 
     def run(self, program) -> None:
+        from matc.system.file_watch import FileWatch
         self._adopt(program)
-        stamp = _stamp(self.file)
+        # watched from before the first push, so a save during it is not missed
+        self.watch = FileWatch(self.file)
         try:
             self._connect()
             while True:
                 self._turn()
-                now_stamp = _stamp(self.file)
-                if now_stamp != stamp:
-                    stamp = now_stamp
+                if self.watch.changed():
                     self._saved(time.monotonic())
         finally:
+            self.watch.close()
             if self.session is not None:
                 self.session.close("matc watch: stopped")
 
@@ -100,7 +98,8 @@ class _Watcher:
     def _turn(self) -> None:
         from matc.verse.transport import VerseError
         try:
-            self.session.pump(POLL)
+            # a save wakes the wait at once where the system tells of it
+            self.session.pump(self.watch.interval, self.watch.fileno())
             self._foreign()
         except VerseError as e:
             self._reconnect(e)
@@ -200,11 +199,3 @@ class _Watcher:
                 return None
             self.session.pump(0.002)
 
-
-def _stamp(path: str):
-    """What changes when the file is saved (an editor's rename included)."""
-    try:
-        st = os.stat(path)
-    except OSError:
-        return None
-    return st.st_ino, st.st_mtime_ns, st.st_size

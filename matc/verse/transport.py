@@ -95,13 +95,15 @@ class Transport(Packets):
         self.last_out = time.monotonic()
         self.stats.datagrams_out += 1
 
-    def recv_ready(self, wait: float) -> list[bytes]:
+    def recv_ready(self, wait: float, wake=None) -> list[bytes]:
+        """The datagrams that arrived within ``wait`` s; ``wake``: another
+        descriptor (a file watch) whose readiness ends the wait early."""
         got = []
         try:
-            r, _, _ = select.select([self.sock], [], [], max(wait, 0.0))
+            r, _, _ = select.select([self.sock] if wake is None else [self.sock, wake], [], [], max(wait, 0.0))
         except InterruptedError:
             return got
-        if not r:
+        if self.sock not in r:
             return got
         for _ in range(256):
             try:
@@ -150,12 +152,13 @@ class Transport(Packets):
     def _datagram(self, body: bytes, carried: list, now: float) -> None:
         self.send_raw(crypto.xor_body(self._numbered(body, carried, now), self.key))
 
-    def pump(self, wait: float = 0.0) -> list:
-        """Send what is due, wait up to ``wait`` s for datagrams, and return
-        the commands that arrived (codec events, ACK/NAK handled here)."""
+    def pump(self, wait: float = 0.0, wake=None) -> list:
+        """Send what is due, wait up to ``wait`` s for datagrams (or ``wake``
+        to be readable), and return the commands that arrived (codec events,
+        ACK/NAK handled here)."""
         self.flush()
         events = []
-        got = self.recv_ready(wait)
+        got = self.recv_ready(wait, wake)
         for dgram in got:
             events.extend(self._receive(dgram))
         if got:
