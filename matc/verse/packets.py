@@ -10,6 +10,7 @@ import struct
 import time
 from collections import deque
 from dataclasses import dataclass
+from typing import Optional
 
 from matc.verse import codec
 
@@ -48,7 +49,9 @@ class Packets:
         self.out_id = 2
         self.in_expected = 2
         self.seen_data = False
-        self.rtt = 0.05                     # smoothed seconds from a datagram to its ACK
+        self.rtt = 0.05                     # smoothed seconds from a datagram to its ACK ...
+        self.rtt_measured = False           # ... until the first ACK, a guess
+        self.rtt_min: Optional[float] = None    # the shortest: the path and the server's turn, no queueing
         self.queue: deque = deque()
         self.generation: dict = {}
         self._gen = 0
@@ -183,7 +186,12 @@ class Packets:
                 sent = self.unacked.pop(ev.packet_id, None)
                 if sent is not None:
                     self.unacked_bytes -= sent.size
-                    self.rtt = 0.875 * self.rtt + 0.125 * (now - sent.at)
+                    # the first measure replaces the guess (smoothing from it would
+                    # take dozens of ACKs, and every wait for silence is 4 round trips)
+                    self.rtt = 0.875 * self.rtt + 0.125 * (now - sent.at) if self.rtt_measured else now - sent.at
+                    self.rtt_measured = True
+                    if self.rtt_min is None or now - sent.at < self.rtt_min:
+                        self.rtt_min = now - sent.at
             elif isinstance(ev, codec.Nak):
                 self.stats.naks_in += 1
                 self._lost(now)

@@ -18,7 +18,8 @@ from matc.verse.handshake import handshake
 from matc.verse.transport import DEFAULT_PORT, Transport, VerseError, fail
 
 MAX_NODES = 65536          # material nodes tracked at most (a hostile index is not followed further)
-QUIET = 0.12               # s without a datagram: what the server had to say has arrived
+QUIET = 0.12               # s without a datagram: what the server had to say has arrived (at most) ...
+QUIET_FLOOR = 0.02         # ... and at least: 4 round trips, measured from the ACKs, in between
 READ_BACK_QUIET = 1.0      # s of silence after which a read-back that disagrees is taken as complete
 TABLE_STEP = 32            # the reference server grows a node's table 32 slots at a time
 
@@ -114,10 +115,11 @@ class Session:
             pass
         t.terminate(bye)
 
-    def pump(self, wait: float = 0.0) -> int:
-        """Send and receive for up to ``wait`` s; the number of commands that arrived."""
+    def pump(self, wait: float = 0.0, wake=None) -> int:
+        """Send and receive for up to ``wait`` s (less when descriptor ``wake``
+        becomes readable); the number of events that arrived."""
         t = self.transport
-        events = t.pump(wait)
+        events = t.pump(wait, wake)
         for ev in events:
             self._apply(ev)
         silent = time.monotonic() - t.last_in
@@ -197,7 +199,16 @@ class Session:
     def settled(self) -> bool:
         """Everything sent is acknowledged, no gap is waiting and the server has been quiet."""
         t = self.transport
-        return t.idle and not t.naks and time.monotonic() - t.last_in >= QUIET
+        return t.idle and not t.naks and time.monotonic() - t.last_in >= self.quiet()
+
+    def quiet(self) -> float:
+        """Silence after which what the server had to say has arrived: four
+        of the shortest round trips seen (the server has ACKed all we sent, so
+        its answers went out with the ACKs or before; the smoothed round trip
+        counts the queueing of a push's burst), within QUIET_FLOOR..QUIET s.
+        A fixed QUIET cost each of a push's waits 0.12 s on localhost."""
+        rtt = self.transport.rtt_min
+        return QUIET if rtt is None else min(QUIET, max(QUIET_FLOOR, 4 * rtt))
 
     # ------------------------------------------------------------------ nodes
 

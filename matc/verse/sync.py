@@ -149,15 +149,14 @@ def _send_round(session: Session, node: MaterialNode, layout: Layout) -> int:
     t = session.transport
     i = 0
     while i < len(create):
+        stop = min(i + CHUNK, len(create))
         if t.lossy:
             session.wait(lambda: not t.lossy or create[i] < _in_place_below(node),
                          "waiting for the server's table to grow", session.timeout)
-        if t.lossy:
-            below = _in_place_below(node)
-            n = next((k for k in range(i, min(i + CHUNK, len(create))) if create[k] >= below), None)
-            take = create[i:max(n or min(i + CHUNK, len(create)), i + 1)]
-        else:
-            take = create[i:i + CHUNK]
+            if t.lossy:
+                below = _in_place_below(node)
+                stop = next((k for k in range(i + 1, stop) if create[k] >= below), stop)
+        take = create[i:stop]
         session.send_fragments(node, [(f, layout.slots[f], layout.fragments[f]) for f in take])
         i += len(take)
         while len(t.queue) >= CHUNK:        # what the window holds back: wait for ACKs, not a sleep
@@ -185,8 +184,9 @@ def _settle(session: Session, work: list, limit: float) -> None:
         if changed != seen:
             seen, last = changed, now
         quiet = now - session.transport.last_in
-        if session.settled() and all(n.slots == lay.slots for n, lay in work):
-            return
+        t = session.transport
+        if t.idle and not t.naks and all(n.slots == lay.slots for n, lay in work):
+            return                  # every echo agrees and all is ACKed: no silence to wait for
         if session.settled() and quiet > 0.3:
             return
         if now - last > limit:
