@@ -1,23 +1,32 @@
 """Verse client benchmarks (run: python bench/bench_verse.py [--server HOST:PORT]).
 
-Prints, against the test-side host (tests/verse/host.py, started here) or the
-server named with --server (the reference server built from ffforks/verse,
-say; credentials from $MATC_VERSE_USER/$MATC_VERSE_PASSWORD, default any):
+Prints, against the test-side host (tests/verse/host.py, started here in a
+process of its own, as a server is: it does not share this interpreter's
+lock) or the server named with --server (the reference server built from
+ffforks/verse, say; credentials from $MATC_VERSE_USER/$MATC_VERSE_PASSWORD,
+default any):
 
 1. connect time (the handshake, a fresh RSA-512 key pair included);
 2. push of the whole stdlib after connect (nodes found or created, fragments
    sent until the server's echo agrees, then the read-back by a fresh
    subscription), compile time excluded;
 3. pushes of a 10,000- and a 65,000-fragment material to new nodes: seconds
-   until the echo agreed, MB/s of command bytes, and the read-back;
+   until the echo agreed, MB/s of command bytes, the CPU seconds of this
+   process and of the host's (where /proc tells them), and the read-back;
 4. one-constant-edit latency: from the save being seen (recompile included)
-   to the server's echo of the one m_fragment_create it takes.
+   to the server's echo of the one m_fragment_create it takes;
+5. (test host only) `matc watch` end to end: a process watching a file, the
+   file rewritten with one constant changed, and the time from the write to
+   the host holding the new value (change notification, recompile, send,
+   all included), median and max of 20 saves.
 """
 from __future__ import annotations
 
 import argparse
 import os
+import signal
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -50,7 +59,7 @@ def nodes_for(s, names):
     return s.open_nodes(names)[0]
 
 
-def run(server) -> None:
+def run(server, host_pid=None) -> None:
     times = []
     for _ in range(3):
         t = time.monotonic()
@@ -78,9 +87,12 @@ def run(server) -> None:
             node = nodes_for(s, [m.name])[m.name]
             layout = sync.place(m, node.node_id, node.slots)
             nbytes = sum(len(c) for c in layout.slots.values())
+            host_cpu = cpu_seconds(host_pid) if host_pid else None
             t, cpu = time.monotonic(), time.process_time()
             sync.push(s, node, layout, verify=False, limit=60)
             dt, cpu = time.monotonic() - t, time.process_time() - cpu
+            if host_cpu is not None:
+                host_cpu = cpu_seconds(host_pid) - host_cpu
             t = time.monotonic()
             tries = 0
             while node.slots != layout.slots and tries < 3 or tries == 0:
@@ -91,9 +103,10 @@ def run(server) -> None:
                 create, destroy = sync.differences(layout, node.slots)
                 print(f"  read-back disagrees: {len(create)} missing or different, {len(destroy)} extra; "
                       f"{s.transport.stats}")
+            hosts = "" if host_cpu is None else f", {host_cpu * 1000:.0f} ms of the host's"
             print(f"{n:,}-fragment push: {dt * 1000:.0f} ms until the echo agreed, {nbytes / 1e6:.2f} MB of "
                   f"commands = {nbytes / dt / 1e6:.1f} MB/s ({cpu * 1000:.0f} ms of this process's CPU: "
-                  f"{nbytes / max(cpu, 1e-9) / 1e6:.1f} MB/s); read back in {rb * 1000:.0f} ms ({tries} "
+                  f"{nbytes / max(cpu, 1e-9) / 1e6:.1f} MB/s{hosts}); read back in {rb * 1000:.0f} ms ({tries} "
                   f"subscription{'s' if tries > 1 else ''})")
 
         with tempfile.TemporaryDirectory() as d:
@@ -124,6 +137,61 @@ def run(server) -> None:
                   "(recompile included)")
 
 
+def host_process():
+    """The test host in a process of its own: (Popen, port)."""
+    p = subprocess.Popen([sys.executable, "-m", "verse.host", "--port", "0"], cwd=ROOT / "tests",
+                         stdout=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True)
+    line = p.stdout.readline()
+    if not line.startswith("verse test host on "):
+        p.kill()
+        raise SystemExit(f"the test host did not start: {line!r}")
+    return p, int(line.rsplit(":", 1)[1])
+
+
+def cpu_seconds(pid):
+    """User and system CPU seconds of process ``pid``, where /proc has them (else None)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, AttributeError, IndexError):
+        return None
+
+
+def watch_latency(saves: int = 20) -> None:
+    """Section 5: a `matc watch` process, a file saved ``saves`` times with one
+    constant changed, the time from each write to the host holding it."""
+    from verse.host import VerseHost
+    env = dict(os.environ, MATC_VERSE_USER="bench", MATC_VERSE_PASSWORD="", PYTHONPATH=str(ROOT))
+    with VerseHost() as h, tempfile.TemporaryDirectory() as d:
+        f = Path(d) / "edit.mat"
+        f.write_text(ONE % 0.1)
+        w = subprocess.Popen([sys.executable, "-m", "matc", "watch", str(f), "--server", h.server], env=env,
+                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        try:
+            def red(host):
+                frags = host.material_nodes().get("bench_edit", {})
+                return next((v[1].get("red") for v in frags.values() if v[0] == 0 and isinstance(v[1], dict)), None)
+            if not h.wait_until(lambda host: red(host) == 0.1, 30):
+                raise SystemExit("matc watch did not push the material")
+            time.sleep(0.2)
+            lat = []
+            for k in range(saves):
+                value = 0.2 + k / 100
+                t = time.monotonic()
+                f.write_text(ONE % value)
+                ok = h.wait_until(lambda host: red(host) == value, 5)
+                lat.append(time.monotonic() - t if ok else float("inf"))
+                time.sleep(0.05)        # an editor's saves are apart; each is timed alone
+        finally:
+            w.send_signal(signal.SIGINT)
+            try:
+                w.wait(10)
+            except subprocess.TimeoutExpired:
+                w.kill()
+    print(f"matc watch, save -> host holds it: median {statistics.median(lat) * 1000:.1f} ms, "
+          f"max {max(lat) * 1000:.1f} ms of {saves} saves (change notification, recompile, send, echo)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--server", help="HOST:PORT of a running Verse server (default: start the test host)")
@@ -133,10 +201,14 @@ def main() -> None:
         print(f"server: {args.server}")
         run((host, int(port)))
         return
-    from verse.host import VerseHost
-    with VerseHost() as h:
-        print(f"server: the test host (tests/verse/host.py) at {h.server}")
-        run(h.address)
+    p, port = host_process()
+    try:
+        print(f"server: the test host (tests/verse/host.py) at 127.0.0.1:{port}, process {p.pid}")
+        run(("127.0.0.1", port), p.pid)
+    finally:
+        p.kill()
+        p.wait()
+    watch_latency()
 
 
 if __name__ == "__main__":
