@@ -16,7 +16,7 @@ import pytest
 from cli_support import ROOT, matc
 from matc.backends.wire import material_commands
 from matc.commands.verse_common import ServerAddress, compile_materials
-from matc.verse import codec, crypto, sync
+from matc.verse import codec, crypto, packets, sync
 from matc.verse.session import MaterialNode
 
 STDLIB = sorted((ROOT / "matc" / "data" / "stdlib_materials").glob("*.mat"))
@@ -120,8 +120,80 @@ def test_a_first_data_datagram_of_id_3_is_no_loss_but_a_later_gap_is():
         assert not t.lossy and 2 in t.naks                               # asked for, harmlessly
         t._receive((5).to_bytes(4, "big") + codec.node_subscribe(5))
         assert t.lossy and 4 in t.naks and t.stats.gaps_in == 1
+        t.lossy_until -= packets.LOSSY_FOR          # a second on without another loss
+        assert not t.lossy                          # the full window is back (it stayed strict for good)
     finally:
         t.sock.close()
+
+
+def _offline_session():
+    """A Session over a Transport that sends nowhere: (session, transport, datagrams it sent)."""
+    from matc.verse.session import Session
+    from matc.verse.transport import Transport
+    t = Transport("127.0.0.1", 9, timeout=1)
+    t.key = bytes(range(1, 65))
+    sent = []
+    t.send_raw = sent.append
+    return Session(t, timeout=1), t, sent
+
+
+def test_a_push_packs_its_commands_to_the_datagram_size_and_its_echoes_are_taken_in_place(tmp_path):
+    m = sync.place(_big(300), 1, {})
+    s, t, sent = _offline_session()
+    try:
+        node = s.nodes[1] = MaterialNode(1, 1, "big", subscribed=True)
+        s.send_fragments(node, [(f, m.slots[f], m.fragments[f]) for f in sorted(m.slots)])
+        t.flush()
+        bodies = [d for d in sent if len(d) > 100]
+        assert sum(len(d) - 4 for d in bodies) >= sum(map(len, m.slots.values()))
+        assert all(len(d) > packets.MAX_DATAGRAM - 40 for d in bodies[:-1])   # full datagrams, not one per command
+        # the server's echo of them, one datagram: stored without an event per fragment
+        echo = b"".join(m.slots[f] for f in sorted(m.slots)[:40])
+        events = t._receive(crypto.xor_body((2).to_bytes(4, "big") + echo, t.key))
+        assert events == [codec.Taken(40)]
+        assert {f: node.slots[f] for f in sorted(m.slots)[:40]} == {f: m.slots[f] for f in sorted(m.slots)[:40]}
+        assert not node.foreign and all(not node.ours[f] for f in sorted(m.slots)[:40])
+        assert t.acks[-1][1:] == [packets.ACK_REPEATS, False]      # acknowledged as carrying commands, at once
+    finally:
+        t.sock.close()
+
+
+def test_an_edit_by_another_client_ahead_of_our_echo_in_one_datagram_is_applied_first():
+    from matc.ir.fragments import View
+    s, t, _ = _offline_session()
+    try:
+        node = s.nodes[1] = MaterialNode(1, 1, "m", subscribed=True)
+        ours, theirs = b"\x44\x00\x00\x00\x01\x00\x02\x05", b"\x44\x00\x00\x00\x01\x00\x02\x0f" + b"x\0\xff\xff\xff\xff"
+        s.send_fragment(node, 2, ours, View())
+        for pid, body, last in ((2, theirs + ours, ours), (3, ours + theirs, theirs)):
+            for ev in t._receive(crypto.xor_body(pid.to_bytes(4, "big") + body, t.key)):
+                s._apply(ev)
+            assert node.slots[2] == last          # in the datagram's order, whichever comes first
+            s.send_fragment(node, 2, ours, View())
+    finally:
+        t.sock.close()
+
+
+def _big(n: int):
+    from matc.ir import fragments as ir
+    frags = {i: ir.Color(red=i / n, green=0.5, blue=0.25) for i in range(n - 1)}
+    frags[n - 1] = ir.Output(label="color", front=0, back=None)
+    return ir.Material("big", frags)
+
+
+def test_server_data_diagnostics_point_at_the_node_and_fragment():
+    def names(node_id):
+        return {1: "my mat"}.get(node_id)
+    label = b"\x44\x00\x00\x00\x01\x00\x03\x0f" + b"A" * 40          # output label never ends
+    cut = b"\x44\x00\x00\x00\x07\x00\x02\x00\x01"                     # node 7 (no name yet), colour cut short
+    _, diags = codec.read_body(b"\0\0\0\x05" + label, source="127.0.0.1:4950", names=names)
+    _, more = codec.read_body(b"\0\0\0\x05" + cut, source="127.0.0.1:4950", names=names)
+    _, none = codec.read_body(b"\0\0\0\x05" + b"\x63rest", source="127.0.0.1:4950", names=names)
+    read = [d for d in diags if d.code != "W942"]     # (the label's rest then reads as unknown commands)
+    assert read and {str(d.span) for d in read} == {"verse://127.0.0.1:4950/node/my%20mat/fragment/3:1:9"}
+    assert all("byte 8" in d.message for d in read)   # byte 8 of the command, its label; not of the datagram
+    assert [str(d.span) for d in more] == ["verse://127.0.0.1:4950/node-id/7/fragment/2:1:1"]
+    assert none[0].span is None and none[0].message.startswith("verse://127.0.0.1:4950: ")
 
 
 # --------------------------------------------------------------------------- against the host
@@ -301,6 +373,9 @@ def test_hostile_server_data_is_a_diagnostic(verse_host, mode, tmp_path):
     assert "internal error" not in r.stderr and "Traceback" not in r.stderr
     assert r.returncode in (0, 1, 2)
     assert "[W942]" in r.stderr or "[E2" in r.stderr, r.stderr
+    # a place a person can use: the node and fragment, never HOST:PORT:1:COL of a datagram
+    assert f"verse://{verse_host.server}/node/evil/fragment/" in r.stderr, r.stderr
+    assert f"\n{verse_host.server}:1:" not in "\n" + r.stderr, r.stderr
 
 
 def test_pull_writes_source_that_compiles_back_to_the_same_bytes(verse_host, tmp_path):
@@ -430,3 +505,27 @@ def test_watch_pushes_a_material_added_to_the_file(verse_host, tmp_path):
     assert "new material n: pushing" in err
     m = _material((ONE % "0.6").replace("material m", "material n"), tmp_path, "n.mat")
     assert verse_host.fragment_commands("n") == [c.data for c in material_commands(m, verse_host.node_id("n"))]
+
+
+def test_a_save_wakes_the_watch_at_once_where_the_system_tells_of_changes(tmp_path):
+    import select
+    from matc.system.file_watch import POLL, FileWatch
+    f = tmp_path / "m.mat"
+    f.write_text(ONE % "0.1")
+    w = FileWatch(f)
+    try:
+        assert not w.changed()
+        if w.fileno() is None:                  # no inotify here: the stamp is looked at every POLL s
+            assert not sys.platform.startswith("linux") and w.interval == POLL
+            return
+        assert select.select([w.fileno()], [], [], 0)[0] == []
+        f.write_text(ONE % "0.2")               # written in place
+        assert select.select([w.fileno()], [], [], 5)[0] == [w.fileno()]
+        assert w.changed() and not w.changed()
+        new = tmp_path / "m.mat.tmp"
+        new.write_text(ONE % "0.3")
+        new.replace(f)                          # an editor's save: a new file renamed over the old
+        assert select.select([w.fileno()], [], [], 5)[0] == [w.fileno()]
+        assert w.changed() and not w.changed()
+    finally:
+        w.close()

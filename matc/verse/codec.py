@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
+from urllib.parse import quote
 from typing import Optional, Union
 
 from matc.backends.wire import CMD_FRAGMENT_CREATE, CMD_NODE_CREATE, NODE_TYPE_MATERIAL
-from matc.diagnostics import Diagnostic, Severity
+from matc.diagnostics import Diagnostic, Severity, Span
 from matc.ir.fragments import Fragment
 from matc.readers.wire import fragment_command_length, read_fragment_command
 
@@ -199,14 +200,45 @@ class _Body:
         return raw.decode("utf-8", "replace")
 
 
-def bad_data(source: str, message: str) -> Diagnostic:
+# --------------------------------------------------------------------------- where server data is
+
+def server_url(source: str) -> str:
+    """``verse://HOST:PORT`` of the server ``source`` (its HOST:PORT)."""
+    return f"verse://{source}"
+
+
+def node_place(source: str, node_id: int, name: Optional[str] = None) -> str:
+    """Where a diagnostic about a node's data points: ``verse://HOST:PORT/node/NAME``
+    (the name percent-encoded), or ``.../node-id/ID`` while no name is known."""
+    if name:
+        return f"{server_url(source)}/node/{quote(name, safe='')}"
+    return f"{server_url(source)}/node-id/{node_id}"
+
+
+def fragment_place(source: str, node_id: int, frag_id: int, name: Optional[str] = None) -> str:
+    """``node_place(...)/fragment/ID``: the "file" of one fragment's command, its
+    bytes the one line (column N is byte N - 1 of the m_fragment_create)."""
+    return f"{node_place(source, node_id, name)}/fragment/{frag_id}"
+
+
+def at_place(place: str) -> Span:
+    return Span(place, 1, 1, 1, 1)
+
+
+def bad_data(source: str, message: str, place: Optional[str] = None) -> Diagnostic:
+    """W942 about what the server sent: at ``place`` (node_place or
+    fragment_place) where the data names a node, else the message names the
+    server (a datagram has no place a person can open)."""
     from matc.diagnostics import diag
-    d = diag("W942", f"{source}: {message}")
+    if place is not None:
+        d = diag("W942", message, at_place(place))
+    else:
+        d = diag("W942", f"{server_url(source)}: {message}")
     return Diagnostic(d.code, d.message, d.span, d.notes, Severity.WARNING)
 
 
 def read_body(data: bytes, *, source: str = "server", start: int = 4,
-              known=None, skip=None, taken=None) -> tuple[list[Event], list[Diagnostic]]:
+              known=None, skip=None, taken=None, names=None) -> tuple[list[Event], list[Diagnostic]]:
     """The commands of one decrypted datagram (``data``: the whole datagram,
     its id first).  Never raises; what cannot be read is reported (W942) and
     ends the body.  ``known(address)``: the (bytes, Fragment) pairs matc sent
@@ -218,7 +250,8 @@ def read_body(data: bytes, *, source: str = "server", start: int = 4,
     at)``: the caller takes the m_fragment_create at ``at`` itself (an echo
     it recognises) and says where it ends, or None; asked only until the
     first event other than an ACK or NAK, so that what the caller takes
-    never overtakes an event it has still to apply."""
+    never overtakes an event it has still to apply.  ``names(node_id)``: the
+    node's name where known, for the place of a diagnostic (fragment_place)."""
     events: list[Event] = []
     diags: list[Diagnostic] = []
     b = _Body(data, start)
@@ -247,10 +280,11 @@ def read_body(data: bytes, *, source: str = "server", start: int = 4,
                     b.pos = at + n
                     ev = Ignored(cmd)
             if ev is None:
-                ev = _read_command(b, cmd, data, at, source, diags)
+                ev = _read_command(b, cmd, data, at, source, diags, names)
         except _Short:
+            place = _command_place(data, at, source, names)
             diags.append(bad_data(source, f"command {cmd} at byte {at} of a {len(data)}-byte datagram "
-                                      "is cut short; the rest of the datagram is dropped"))
+                                      "is cut short; the rest of the datagram is dropped", place))
             break
         if ev is None:
             diags.append(bad_data(source, f"command id {cmd} at byte {at} is not one matc reads; commands "
@@ -272,7 +306,16 @@ def _echo(b: _Body, data: bytes, at: int, known) -> Optional[Event]:
     return None
 
 
-def _read_command(b: _Body, cmd: int, data: bytes, at: int, source: str, diags) -> Optional[Event]:
+def _command_place(data: bytes, at: int, source: str, names) -> Optional[str]:
+    """fragment_place of the m_fragment_create at ``data[at]`` if its ids can be read."""
+    if data[at] != CMD_FRAGMENT_CREATE or len(data) < at + 7:
+        return None
+    node_id = int.from_bytes(data[at + 1:at + 5], "big")
+    return fragment_place(source, node_id, int.from_bytes(data[at + 5:at + 7], "big"),
+                          names(node_id) if names is not None else None)
+
+
+def _read_command(b: _Body, cmd: int, data: bytes, at: int, source: str, diags, names=None) -> Optional[Event]:
     if cmd == CMD_ACK:
         return Ack(b.u32())
     if cmd == CMD_NAK:
@@ -286,12 +329,17 @@ def _read_command(b: _Body, cmd: int, data: bytes, at: int, source: str, diags) 
         node_id = b.u32()
         return NodeNamed(node_id, b.string(LONG_NAME_SIZE))
     if cmd == CMD_FRAGMENT_CREATE:
-        got = read_fragment_command(data, at, source=source)
+        # read on its own, so that what the reader reports (and the fragment's
+        # span) is at fragment_place, its column a byte of this command
+        place = _command_place(data, at, source, names)
+        if place is None:
+            raise _Short()
+        got = read_fragment_command(data[at:], 0, source=place)
         if isinstance(got, list):
             raise _Short()
         diags.extend(got.diagnostics)
-        b.pos = got.end
-        return FragmentSet(got.node_id, got.frag_id, got.fragment, bytes(data[at:got.end]))
+        b.pos = at + got.end
+        return FragmentSet(got.node_id, got.frag_id, got.fragment, bytes(data[at:b.pos]))
     if cmd == CMD_TERMINATE:
         return Terminated(b.string(LONG_NAME_SIZE))
     if cmd == CMD_ERROR_MESSAGE:

@@ -60,7 +60,12 @@ class Session:
         self.on_fragment: Optional[Callable] = None
         transport.known = self._known
         transport.taken = self._take_echo
+        transport.names = self._name_of
         transport.skip = self._skip
+
+    def _name_of(self, node_id: int) -> Optional[str]:
+        node = self.nodes.get(node_id)
+        return node.name if node is not None else None
 
     def _skip(self, node_id: int) -> bool:
         node = self.nodes.get(node_id)
@@ -158,9 +163,9 @@ class Session:
         if node is None or not node.subscribed:
             return
         if c.frag_id == 0xFFFF:
-            self.diagnostics.append(codec.bad_data(self.transport.peer_text,
-                                               f"node {c.node_id} sent fragment id 0xFFFF, which names no "
-                                               "slot; ignored"))
+            peer = self.transport.peer_text
+            self.diagnostics.append(codec.bad_data(peer, "fragment id 0xFFFF names no slot; ignored",
+                                                   codec.fragment_place(peer, c.node_id, c.frag_id, node.name)))
             return
         self._store(node, c.frag_id, ev.raw if c.fragment is not None else None, c.fragment)
 
@@ -229,8 +234,9 @@ class Session:
                 break
         for node_id in [i for i, n in self.nodes.items() if n.name is None]:
             # A node that never says its name cannot be found by name: left out.
-            self.diagnostics.append(codec.bad_data(self.transport.peer_text,
-                                               f"material node {node_id} sent no name; left out"))
+            peer = self.transport.peer_text
+            self.diagnostics.append(codec.bad_data(peer, "the material node sent no name; left out",
+                                                   codec.node_place(peer, node_id)))
             del self.nodes[node_id]
         for node in self.nodes.values():
             if node.listing:

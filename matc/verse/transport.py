@@ -58,6 +58,7 @@ class Transport(Packets):
         self.known = None                   # set by the session: what it sent, to recognise echoes
         self.skip = None                    # set by the session: nodes whose fragments it does not keep
         self.taken = None                   # set by the session: stores an echo of its own in place
+        self.names = None                   # set by the session: a node's name, for where a diagnostic points
 
     def _open_socket(self) -> socket.socket:
         """A UDP socket on a fresh ephemeral port, connected to the server (so
@@ -183,7 +184,7 @@ class Transport(Packets):
         now = time.monotonic()
         self._count_in(pid, now)
         events, diags = codec.read_body(data, source=self.peer_text, known=self.known, skip=self.skip,
-                                           taken=self.taken)
+                                           taken=self.taken, names=self.names)
         self.diagnostics.extend(diags)
         return self._settle(pid, events, now)
 
