@@ -247,8 +247,9 @@ def read_body(data: bytes, *, source: str = "server", start: int = 4,
     (they were encoded from a checked graph), anything else is read with the
     reader's checks.  ``skip(node_id)``: true for a node whose fragments the
     caller does not keep; they are stepped over, not decoded.  ``taken(data,
-    at)``: the caller takes the m_fragment_create at ``at`` itself (an echo
-    it recognises) and says where it ends, or None; asked only until the
+    at)``: the caller takes the run of m_fragment_creates from ``at`` itself
+    (echoes it recognises) and says (where the run ends, how many), or None
+    when it takes none; asked only until the
     first event other than an ACK or NAK, so that what the caller takes
     never overtakes an event it has still to apply.  ``names(node_id)``: the
     node's name where known, for the place of a diagnostic (fragment_place)."""
@@ -266,10 +267,10 @@ def read_body(data: bytes, *, source: str = "server", start: int = 4,
             if cmd == CMD_FRAGMENT_CREATE:
                 # the echo of what matc sent first: most of a push's traffic
                 if taken is not None:
-                    done = taken(data, at)
-                    if done is not None:
-                        b.pos = done
-                        took += 1
+                    run = taken(data, at)
+                    if run is not None:
+                        b.pos, n = run
+                        took += n
                         continue
                 if known is not None:
                     ev = _echo(b, data, at, known)

@@ -59,7 +59,7 @@ class Session:
         self.terminated: Optional[str] = None
         self.on_fragment: Optional[Callable] = None
         transport.known = self._known
-        transport.taken = self._take_echo
+        transport.taken = self._take_echoes
         transport.names = self._name_of
         transport.skip = self._skip
 
@@ -77,20 +77,40 @@ class Session:
             return ()
         return _candidates(node, int.from_bytes(address[5:7], "big"))
 
-    def _take_echo(self, data: bytes, at: int) -> Optional[int]:
-        """The m_fragment_create at ``data[at]`` if it is the echo of one matc
-        sent to a subscribed node: stored at once, without an event or a
-        decode (a push's echoes are nearly all its traffic); where it ends.
-        None: not such an echo, read it the general way."""
-        node = self.nodes.get(int.from_bytes(data[at + 1:at + 5], "big"))
-        if node is None or not node.subscribed or node.listing:
-            return None
-        fid = int.from_bytes(data[at + 5:at + 7], "big")
-        for raw, frag in _candidates(node, fid):
-            if data.startswith(raw, at):
-                self._store(node, fid, raw, frag)
-                return at + len(raw)
-        return None
+    def _take_echoes(self, data: bytes, at: int) -> Optional[tuple[int, int]]:
+        """The m_fragment_creates from ``data[at]`` on that echo what matc sent
+        to a subscribed node, stored at once, without an event or a decode (a
+        push's echoes are nearly all its traffic): (where the run ends, how
+        many).  None: none at ``at``; read it the general way."""
+        end, count, node_key, node = len(data), 0, None, None
+        while at < end and data[at] == codec.CMD_FRAGMENT_CREATE:
+            key = data[at + 1:at + 5]
+            if key != node_key:
+                node = self.nodes.get(int.from_bytes(key, "big"))
+                if node is None or not node.subscribed or node.listing:
+                    break
+                node_key = key
+            fid = int.from_bytes(data[at + 5:at + 7], "big")
+            sent = node.ours.get(fid)
+            if sent and len(sent) == 1 and sent[0][1] is not None and data.startswith(sent[0][0], at) \
+                    and self.on_fragment is None:
+                # the one create in flight for it, echoed: what _store does, inline
+                raw, frag = sent.pop()
+                node.slots[fid] = raw
+                node.fragments[fid] = frag
+                if fid > node.high:
+                    node.high = fid
+                node.changed_at = time.monotonic()
+            else:
+                for raw, frag in _candidates(node, fid):
+                    if data.startswith(raw, at):
+                        self._store(node, fid, raw, frag)
+                        break
+                else:
+                    break
+            at += len(raw)
+            count += 1
+        return (at, count) if count else None
 
     # ------------------------------------------------------------------ plumbing
 

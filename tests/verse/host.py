@@ -70,7 +70,7 @@ WINDOW_BYTES = 100_000
 MAX_NAKS = 256
 
 
-@dataclass
+@dataclass(slots=True)
 class Fragment:
     type: int
     body: Optional[bytes]           # the field bytes relayed to subscribers; None: not sent (0-point ramp)
@@ -548,6 +548,15 @@ class VerseHost:
 
     def _command(self, s: Session, cmd: int, r: Reader) -> bool:
         """One command from a client; False stops the datagram (terminate, unknown command)."""
+        if cmd == codec.M_FRAGMENT:             # nearly all a push sends: asked first
+            node_id, frag_id, ftype = r.unpack(codec.FRAGMENT_HEAD)
+            if ftype > 15:
+                self.received["m_fragment_destroy"] += 1
+                self._fragment_destroy(node_id, frag_id)
+            else:
+                self._fragment_create(node_id, frag_id, ftype, *codec.read_fragment_body(r, ftype))
+                self.received["m_fragment_create"] += 1     # counted once read, as every command
+            return True
         name = codec.COMMAND_NAMES.get(cmd)
         if cmd == codec.TERMINATE:
             bye = r.string(512)
@@ -581,13 +590,6 @@ class VerseHost:
         elif cmd == codec.NODE_NAME_SET:
             node_id, text = r.u32(), r.string(512)
             self._name_set(node_id, text)
-        elif cmd == codec.M_FRAGMENT:
-            node_id, frag_id, ftype = r.unpack(codec.FRAGMENT_HEAD)
-            if ftype > 15:
-                name = "m_fragment_destroy"
-                self._fragment_destroy(node_id, frag_id)
-            else:
-                self._fragment_create(node_id, frag_id, ftype, *codec.read_fragment_body(r, ftype))
         else:
             self.stats["unknown_commands"] += 1
             self.events.append(("unknown command", s.name, cmd))
