@@ -18,7 +18,8 @@ from typing import Optional
 
 from matc.backends.wire import NO_LINK, fragment_create, ordered_fragments
 from matc.ir.fragments import Material
-from matc.verse.session import TABLE_STEP, MaterialNode, Session
+from matc.verse.mirror import TABLE_STEP, MaterialNode
+from matc.verse.session import Session
 from matc.verse.transport import fail
 
 MAX_ROUNDS = 8           # passes of send, settle and read back before E943

@@ -1,0 +1,147 @@
+"""The mirror of the material nodes a session subscribes to, built from
+what the server sends (the ids it echoes are the truth: the reference
+server renumbers sparse ids), and the recognition of the session's own
+echoes in it.  matc.verse.session's Session is a Mirror.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Optional
+
+from matc.ir.fragments import Fragment
+from matc.verse import codec
+
+TABLE_STEP = 32            # the reference server grows a node's table 32 slots at a time
+
+
+@dataclass
+class MaterialNode:
+    node_id: int
+    owner: int
+    name: Optional[str] = None
+    subscribed: bool = False
+    listing: bool = False            # subscribed only to learn the name
+    slots: dict = field(default_factory=dict)         # frag id -> the command's bytes, as received
+    fragments: dict = field(default_factory=dict)     # frag id -> Fragment
+    ours: dict = field(default_factory=dict)          # frag id -> [(bytes or None, Fragment)] sent, not yet echoed
+    foreign: list = field(default_factory=list)       # [(frag id, bytes or None)] others' changes
+    expect: dict = field(default_factory=dict)        # frag id -> (bytes, Fragment) of the layout pushed
+    changed_at: float = 0.0
+    high: int = -1                                    # the highest fragment id the server has echoed
+
+    def table_size(self) -> int:
+        """What the server's table holds at least (a lower bound from the
+        echoes: its table grows 32 slots at a time and never shrinks)."""
+        return -(-(self.high + 1) // TABLE_STEP) * TABLE_STEP
+
+
+class Mirror:
+    """What a session knows of its nodes: ``nodes`` (id -> MaterialNode),
+    kept from the server's fragment commands; ``transport`` reads with the
+    hooks set here."""
+
+    def _hook(self, transport) -> None:
+        transport.known = self._known
+        transport.taken = self._take_echoes
+        transport.names = self._name_of
+        transport.skip = self._skip
+
+    def _name_of(self, node_id: int) -> Optional[str]:
+        node = self.nodes.get(node_id)
+        return node.name if node is not None else None
+
+    def _skip(self, node_id: int) -> bool:
+        node = self.nodes.get(node_id)
+        return node is None or not node.subscribed or node.listing
+
+    def _known(self, address: bytes):
+        node = self.nodes.get(int.from_bytes(address[1:5], "big"))
+        if node is None:
+            return ()
+        return _candidates(node, int.from_bytes(address[5:7], "big"))
+
+    def _take_echoes(self, data: bytes, at: int) -> Optional[tuple[int, int]]:
+        """The m_fragment_creates from ``data[at]`` on that echo what matc sent
+        to a subscribed node, stored at once, without an event or a decode (a
+        push's echoes are nearly all its traffic): (where the run ends, how
+        many).  None: none at ``at``; read it the general way."""
+        end, count, node_key, node = len(data), 0, None, None
+        while at < end and data[at] == codec.CMD_FRAGMENT_CREATE:
+            key = data[at + 1:at + 5]
+            if key != node_key:
+                node = self.nodes.get(int.from_bytes(key, "big"))
+                if node is None or not node.subscribed or node.listing:
+                    break
+                node_key = key
+            fid = int.from_bytes(data[at + 5:at + 7], "big")
+            sent = node.ours.get(fid)
+            if sent and len(sent) == 1 and sent[0][1] is not None and data.startswith(sent[0][0], at) \
+                    and self.on_fragment is None:
+                # the one create in flight for it, echoed: what _store does, inline
+                raw, frag = sent.pop()
+                node.slots[fid] = raw
+                node.fragments[fid] = frag
+                if fid > node.high:
+                    node.high = fid
+                node.changed_at = time.monotonic()
+            else:
+                for raw, frag in _candidates(node, fid):
+                    if data.startswith(raw, at):
+                        self._store(node, fid, raw, frag)
+                        break
+                else:
+                    break
+            at += len(raw)
+            count += 1
+        return (at, count) if count else None
+
+    def _fragment(self, ev: codec.FragmentSet) -> None:
+        c = ev
+        node = self.nodes.get(c.node_id)
+        if node is None or not node.subscribed:
+            return
+        if c.frag_id == 0xFFFF:
+            peer = self.transport.peer_text
+            self.diagnostics.append(codec.bad_data(peer, "fragment id 0xFFFF names no slot; ignored",
+                                                   codec.fragment_place(peer, c.node_id, c.frag_id, node.name)))
+            return
+        self._store(node, c.frag_id, ev.raw if c.fragment is not None else None, c.fragment)
+
+    def _store(self, node: MaterialNode, fid: int, raw: Optional[bytes], fragment: Optional[Fragment]) -> None:
+        """What the server says fragment ``fid`` of ``node`` now is (``raw``
+        None: destroyed); an echo of ours settles what we sent, anything else
+        is another client's change."""
+        if raw is None:
+            node.slots.pop(fid, None)
+            node.fragments.pop(fid, None)
+        else:
+            node.slots[fid] = raw
+            node.fragments[fid] = fragment
+            if fid > node.high:
+                node.high = fid
+        node.changed_at = time.monotonic()
+        sent = node.ours.get(fid)
+        for i, (cmd, _) in enumerate(sent or ()):
+            if cmd == raw:
+                del sent[:i + 1]        # ours, and what we sent before it
+                break
+        else:
+            node.foreign.append((fid, raw))
+        if self.on_fragment is not None:
+            self.on_fragment(node, fid, raw)
+
+
+def _candidates(node: MaterialNode, fid: int):
+    """The (bytes, Fragment) an echo of fragment ``fid`` may be: the creates
+    matc sent and has not seen echoed, and the layout pushed."""
+    sent = node.ours.get(fid)
+    expected = node.expect.get(fid)
+    if not sent:
+        return (expected,) if expected is not None else ()
+    if len(sent) == 1 and sent[0][1] is not None and (expected is None or expected[0] == sent[0][0]):
+        return sent                 # one create in flight: a push's common case
+    got = [x for x in sent if x[1] is not None]       # creates (a destroy has no fragment)
+    if expected is not None:
+        got.append(expected)
+    return got
