@@ -249,9 +249,9 @@ def read_body(data: bytes, *, source: str = "server", start: int = 4,
     caller does not keep; they are stepped over, not decoded.  ``taken(data,
     at)``: the caller takes the run of m_fragment_creates from ``at`` itself
     (echoes it recognises) and says (where the run ends, how many), or None
-    when it takes none; asked only until the
-    first event other than an ACK or NAK, so that what the caller takes
-    never overtakes an event it has still to apply.  ``names(node_id)``: the
+    when it takes none; asked only until the first event other than an ACK
+    or NAK, so that what the caller takes never overtakes an event it has
+    still to apply.  ``names(node_id)``: the
     node's name where known, for the place of a diagnostic (fragment_place)."""
     events: list[Event] = []
     diags: list[Diagnostic] = []

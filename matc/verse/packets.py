@@ -115,16 +115,16 @@ class Packets:
 
     def _fill(self, body: bytearray) -> list:
         """Move queued commands into ``body`` while they fit in one datagram and
-        the window: the commands carried.  Replaced ones are dropped here."""
+        the window is not full (the last may overshoot it, as the reference's
+        does): the commands carried.  Replaced ones are dropped here."""
         queue, generation, carried = self.queue, self.generation, []
-        room = min(MAX_DATAGRAM - 4, WINDOW_BYTES - self.unacked_bytes)
-        size = len(body)
-        while queue:
+        size, window = len(body), WINDOW_BYTES - self.unacked_bytes
+        while queue and size < window:
             addr, gen, cmd = item = queue[0]
             if addr is not None and generation.get(addr) != gen:
                 queue.popleft()             # a newer command to the same address replaced it
                 continue
-            if size + len(cmd) > room:
+            if size + len(cmd) > MAX_DATAGRAM - 4:
                 break
             queue.popleft()
             size += len(cmd)
