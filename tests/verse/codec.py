@@ -328,8 +328,11 @@ def write_fragment(ftype: int, fields: dict) -> bytes | None:
     return bytes(out)
 
 
+_COMMAND_HEAD = struct.Struct(">BIHB")      # command byte, then FRAGMENT_HEAD
+
+
 def fragment_command(node_id: int, frag_id: int, ftype: int, body: bytes) -> bytes:
-    return bytes((M_FRAGMENT,)) + U32.pack(node_id) + U16.pack(frag_id) + bytes((ftype,)) + body
+    return _COMMAND_HEAD.pack(M_FRAGMENT, node_id, frag_id, ftype) + body
 
 
 def fragment_destroy_command(node_id: int, frag_id: int) -> bytes:

@@ -701,9 +701,10 @@ class VerseHost:
         if entry is not None:
             s.rto = self.resend_after
             s.unacked_bytes -= entry[2]
+            latest = s.latest
             for item in entry[1]:
-                if not self._stale(s, item):
-                    s.latest.pop(item[3], None)
+                if latest.get(item[3]) == item[0]:      # not stale (_stale, inline: once per command)
+                    del latest[item[3]]
 
     def _requeue(self, s: Session, pid: int, naks_too: bool = True) -> None:
         """Queue a datagram's commands again (NAKed, or not acknowledged in time); its own
@@ -727,19 +728,20 @@ class VerseHost:
         limit = codec.MAX_DATAGRAM - 4
         while True:
             body, items = bytearray(), []
-            while s.queue and s.unacked_bytes < WINDOW_BYTES:
-                item = s.queue[0]
-                if self._stale(s, item):
-                    s.queue.popleft()
+            queue, latest = s.queue, s.latest
+            while queue and s.unacked_bytes < WINDOW_BYTES:
+                item = queue[0]
+                seq, command, alone, address = item
+                if latest.get(address) != seq:          # stale (_stale, inline: once per command)
+                    queue.popleft()
                     continue
-                command, alone = item[1], item[2]
                 if len(command) > limit:
-                    s.queue.popleft()
+                    queue.popleft()
                     self.stats["too_big"] += 1
                     continue
                 if (alone and body) or len(body) + len(command) > limit:
                     break
-                s.queue.popleft()
+                queue.popleft()
                 body += command
                 items.append(item)
                 if alone:
