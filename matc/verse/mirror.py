@@ -66,34 +66,41 @@ class Mirror:
         to a subscribed node, stored at once, without an event or a decode (a
         push's echoes are nearly all its traffic): (where the run ends, how
         many).  None: none at ``at``; read it the general way."""
-        end, count, node_key, node = len(data), 0, None, None
-        while at < end and data[at] == codec.CMD_FRAGMENT_CREATE:
+        end, count, node_key, node, touched = len(data), 0, None, None, []
+        inline = self.on_fragment is None
+        while at + 7 <= end and data[at] == codec.CMD_FRAGMENT_CREATE:
             key = data[at + 1:at + 5]
             if key != node_key:
                 node = self.nodes.get(int.from_bytes(key, "big"))
                 if node is None or not node.subscribed or node.listing:
                     break
-                node_key = key
+                node_key, ours, slots, fragments = key, node.ours, node.slots, node.fragments
+                touched.append(node)
             fid = int.from_bytes(data[at + 5:at + 7], "big")
-            sent = node.ours.get(fid)
-            if sent and len(sent) == 1 and sent[0][1] is not None and data.startswith(sent[0][0], at) \
-                    and self.on_fragment is None:
-                # the one create in flight for it, echoed: what _store does, inline
-                raw, frag = sent.pop()
-                node.slots[fid] = raw
-                node.fragments[fid] = frag
-                if fid > node.high:
-                    node.high = fid
-                node.changed_at = time.monotonic()
-            else:
-                for raw, frag in _candidates(node, fid):
-                    if data.startswith(raw, at):
-                        self._store(node, fid, raw, frag)
-                        break
-                else:
+            sent = ours.get(fid)
+            if inline and sent and len(sent) == 1:
+                raw, frag = sent[0]
+                if frag is not None and data.startswith(raw, at):
+                    # the one create in flight for it, echoed as sent: what _store does, inline
+                    sent.clear()
+                    slots[fid] = raw
+                    fragments[fid] = frag
+                    if fid > node.high:
+                        node.high = fid
+                    at += len(raw)
+                    count += 1
+                    continue
+            for raw, frag in _candidates(node, fid):
+                if data.startswith(raw, at):
+                    self._store(node, fid, raw, frag)
                     break
+            else:
+                break
             at += len(raw)
             count += 1
+        now = time.monotonic()
+        for node in touched:
+            node.changed_at = now
         return (at, count) if count else None
 
     def _fragment(self, ev: codec.FragmentSet) -> None:

@@ -227,7 +227,11 @@ class Session(Mirror):
         """send_fragment of each (frag id, command or None, fragment), queued at once."""
         ours, commands = node.ours, []
         for frag_id, command, fragment in items:
-            ours.setdefault(frag_id, []).append((command, fragment))
+            sent = ours.get(frag_id)
+            if sent:
+                sent.append((command, fragment))
+            else:
+                ours[frag_id] = [(command, fragment)]
             commands.append(command if command is not None else codec.fragment_destroy(node.node_id, frag_id))
         self.transport.send_many(commands)
 
