@@ -158,6 +158,21 @@ def test_a_push_packs_its_commands_to_the_datagram_size_and_its_echoes_are_taken
         t.sock.close()
 
 
+def test_the_waits_for_silence_follow_the_shortest_round_trip_from_the_first_ack():
+    from matc.verse import session as S
+    s, t, sent = _offline_session()
+    try:
+        assert s.quiet() == S.QUIET                       # nothing measured yet: the cautious wait
+        t.send(codec.node_subscribe(5))
+        t.flush()
+        pid = int.from_bytes(sent[0][:4], "big")
+        t._receive(crypto.xor_body((2).to_bytes(4, "big") + codec.ack(pid), t.key))
+        assert t.rtt_min is not None and t.rtt == t.rtt_min    # the first ACK replaces the 50 ms guess
+        assert s.quiet() == max(S.QUIET_FLOOR, 4 * t.rtt_min) < S.QUIET     # was a fixed 0.12 s per wait
+    finally:
+        t.sock.close()
+
+
 def test_an_edit_by_another_client_ahead_of_our_echo_in_one_datagram_is_applied_first():
     from matc.ir.fragments import View
     s, t, _ = _offline_session()
