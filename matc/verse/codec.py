@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
+from urllib.parse import quote
 from typing import Optional, Union
 
 from matc.backends.wire import CMD_FRAGMENT_CREATE, CMD_NODE_CREATE, NODE_TYPE_MATERIAL
-from matc.diagnostics import Diagnostic, Severity
-from matc.readers.wire import FragmentCommand, fragment_command_length, read_fragment_command
+from matc.diagnostics import Diagnostic, Severity, Span
+from matc.ir.fragments import Fragment
+from matc.readers.wire import fragment_command_length, read_fragment_command
 
 CMD_CONNECT, CMD_ACCEPT, CMD_TERMINATE = 0, 1, 2
 CMD_ERROR_MESSAGE = 6
@@ -128,12 +130,23 @@ class NodeNamed:
     name: str
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class FragmentSet:
-    """An m_fragment_create (``command.fragment`` set) or destroy as received;
-    ``raw``: its bytes, what read-back compares bit for bit."""
-    command: FragmentCommand
+    """An m_fragment_create (``fragment`` set) or destroy (``fragment`` None)
+    as received; ``raw``: its bytes, what read-back compares bit for bit.
+    Plain slots, not frozen: a push makes one per fragment echoed."""
+    node_id: int
+    frag_id: int
+    fragment: Optional[Fragment]
     raw: bytes
+
+
+@dataclass(frozen=True)
+class Taken:
+    """``count`` echoes the caller of read_body stored in place (``taken``):
+    one event per datagram, so that the datagram is acknowledged as one that
+    carried commands."""
+    count: int
 
 
 @dataclass(frozen=True)
@@ -148,7 +161,7 @@ class Ignored:
     cmd: int
 
 
-Event = Union[Ack, Nak, NodeCreated, NodeDestroyed, NodeNamed, FragmentSet, Terminated, Ignored]
+Event = Union[Ack, Nak, NodeCreated, NodeDestroyed, NodeNamed, FragmentSet, Taken, Terminated, Ignored]
 
 
 class _Short(Exception):
@@ -187,14 +200,45 @@ class _Body:
         return raw.decode("utf-8", "replace")
 
 
-def bad_data(source: str, message: str) -> Diagnostic:
+# --------------------------------------------------------------------------- where server data is
+
+def server_url(source: str) -> str:
+    """``verse://HOST:PORT`` of the server ``source`` (its HOST:PORT)."""
+    return f"verse://{source}"
+
+
+def node_place(source: str, node_id: int, name: Optional[str] = None) -> str:
+    """Where a diagnostic about a node's data points: ``verse://HOST:PORT/node/NAME``
+    (the name percent-encoded), or ``.../node-id/ID`` while no name is known."""
+    if name:
+        return f"{server_url(source)}/node/{quote(name, safe='')}"
+    return f"{server_url(source)}/node-id/{node_id}"
+
+
+def fragment_place(source: str, node_id: int, frag_id: int, name: Optional[str] = None) -> str:
+    """``node_place(...)/fragment/ID``: the "file" of one fragment's command, its
+    bytes the one line (column N is byte N - 1 of the m_fragment_create)."""
+    return f"{node_place(source, node_id, name)}/fragment/{frag_id}"
+
+
+def at_place(place: str) -> Span:
+    return Span(place, 1, 1, 1, 1)
+
+
+def bad_data(source: str, message: str, place: Optional[str] = None) -> Diagnostic:
+    """W942 about what the server sent: at ``place`` (node_place or
+    fragment_place) where the data names a node, else the message names the
+    server (a datagram has no place a person can open)."""
     from matc.diagnostics import diag
-    d = diag("W942", f"{source}: {message}")
+    if place is not None:
+        d = diag("W942", message, at_place(place))
+    else:
+        d = diag("W942", f"{server_url(source)}: {message}")
     return Diagnostic(d.code, d.message, d.span, d.notes, Severity.WARNING)
 
 
 def read_body(data: bytes, *, source: str = "server", start: int = 4,
-              known=None, skip=None) -> tuple[list[Event], list[Diagnostic]]:
+              known=None, skip=None, taken=None, names=None) -> tuple[list[Event], list[Diagnostic]]:
     """The commands of one decrypted datagram (``data``: the whole datagram,
     its id first).  Never raises; what cannot be read is reported (W942) and
     ends the body.  ``known(address)``: the (bytes, Fragment) pairs matc sent
@@ -202,35 +246,56 @@ def read_body(data: bytes, *, source: str = "server", start: int = 4,
     of exactly those bytes is taken as that fragment without decoding again
     (they were encoded from a checked graph), anything else is read with the
     reader's checks.  ``skip(node_id)``: true for a node whose fragments the
-    caller does not keep; they are stepped over, not decoded."""
+    caller does not keep; they are stepped over, not decoded.  ``taken(data,
+    at)``: the caller takes the run of m_fragment_creates from ``at`` itself
+    (echoes it recognises) and says (where the run ends, how many), or None
+    when it takes none; asked only until the first event other than an ACK
+    or NAK, so that what the caller takes never overtakes an event it has
+    still to apply.  ``names(node_id)``: the
+    node's name where known, for the place of a diagnostic (fragment_place)."""
     events: list[Event] = []
     diags: list[Diagnostic] = []
     b = _Body(data, start)
-    while b.pos < len(data):
+    end = len(data)
+    took = 0
+    while b.pos < end:
         at = b.pos
-        cmd = b.u8()
+        cmd = data[at]
+        b.pos = at + 1
         try:
             ev = None
-            if cmd == CMD_FRAGMENT_CREATE and skip is not None and len(data) >= at + 5 \
-                    and skip(_U32.unpack(data[at + 1:at + 5])[0]):
-                n = fragment_command_length(data, at)
-                if n is None:
-                    raise _Short()
-                b.pos = at + n
-                ev = Ignored(cmd)
-            if ev is None and known is not None and cmd == CMD_FRAGMENT_CREATE:
-                ev = _echo(b, data, at, known)
+            if cmd == CMD_FRAGMENT_CREATE:
+                # the echo of what matc sent first: most of a push's traffic
+                if taken is not None:
+                    run = taken(data, at)
+                    if run is not None:
+                        b.pos, n = run
+                        took += n
+                        continue
+                if known is not None:
+                    ev = _echo(b, data, at, known)
+                if ev is None and skip is not None and end >= at + 5 and skip(_U32.unpack_from(data, at + 1)[0]):
+                    n = fragment_command_length(data, at)
+                    if n is None:
+                        raise _Short()
+                    b.pos = at + n
+                    ev = Ignored(cmd)
             if ev is None:
-                ev = _read_command(b, cmd, data, at, source, diags)
+                ev = _read_command(b, cmd, data, at, source, diags, names)
         except _Short:
+            place = _command_place(data, at, source, names)
             diags.append(bad_data(source, f"command {cmd} at byte {at} of a {len(data)}-byte datagram "
-                                      "is cut short; the rest of the datagram is dropped"))
+                                      "is cut short; the rest of the datagram is dropped", place))
             break
         if ev is None:
             diags.append(bad_data(source, f"command id {cmd} at byte {at} is not one matc reads; commands "
                                       f"carry no length, so the remaining {len(data) - at} bytes are dropped"))
             break
         events.append(ev)
+        if taken is not None and not isinstance(ev, (Ack, Nak)):
+            taken = None
+    if took:
+        events.append(Taken(took))
     return events, diags
 
 
@@ -238,12 +303,20 @@ def _echo(b: _Body, data: bytes, at: int, known) -> Optional[Event]:
     for raw, frag in known(data[at:at + 7]):
         if data.startswith(raw, at):
             b.pos = at + len(raw)
-            return FragmentSet(FragmentCommand(_U32.unpack(raw[1:5])[0], _U16.unpack(raw[5:7])[0], frag, b.pos),
-                               raw)
+            return FragmentSet(int.from_bytes(raw[1:5], "big"), int.from_bytes(raw[5:7], "big"), frag, raw)
     return None
 
 
-def _read_command(b: _Body, cmd: int, data: bytes, at: int, source: str, diags) -> Optional[Event]:
+def _command_place(data: bytes, at: int, source: str, names) -> Optional[str]:
+    """fragment_place of the m_fragment_create at ``data[at]`` if its ids can be read."""
+    if data[at] != CMD_FRAGMENT_CREATE or len(data) < at + 7:
+        return None
+    node_id = int.from_bytes(data[at + 1:at + 5], "big")
+    return fragment_place(source, node_id, int.from_bytes(data[at + 5:at + 7], "big"),
+                          names(node_id) if names is not None else None)
+
+
+def _read_command(b: _Body, cmd: int, data: bytes, at: int, source: str, diags, names=None) -> Optional[Event]:
     if cmd == CMD_ACK:
         return Ack(b.u32())
     if cmd == CMD_NAK:
@@ -257,12 +330,17 @@ def _read_command(b: _Body, cmd: int, data: bytes, at: int, source: str, diags) 
         node_id = b.u32()
         return NodeNamed(node_id, b.string(LONG_NAME_SIZE))
     if cmd == CMD_FRAGMENT_CREATE:
-        got = read_fragment_command(data, at, source=source)
+        # read on its own, so that what the reader reports (and the fragment's
+        # span) is at fragment_place, its column a byte of this command
+        place = _command_place(data, at, source, names)
+        if place is None:
+            raise _Short()
+        got = read_fragment_command(data[at:], 0, source=place)
         if isinstance(got, list):
             raise _Short()
         diags.extend(got.diagnostics)
-        b.pos = got.end
-        return FragmentSet(got, bytes(data[at:got.end]))
+        b.pos = at + got.end
+        return FragmentSet(got.node_id, got.frag_id, got.fragment, bytes(data[at:b.pos]))
     if cmd == CMD_TERMINATE:
         return Terminated(b.string(LONG_NAME_SIZE))
     if cmd == CMD_ERROR_MESSAGE:

@@ -7,7 +7,6 @@ what to send; this module sends it and waits for the server to agree.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 from matc.backends.wire import NODE_TYPE_MATERIAL
@@ -15,36 +14,16 @@ from matc.diagnostics import Diagnostic
 from matc.ir.fragments import Fragment
 from matc.verse import codec
 from matc.verse.handshake import handshake
+from matc.verse.mirror import MaterialNode, Mirror
 from matc.verse.transport import DEFAULT_PORT, Transport, VerseError, fail
 
 MAX_NODES = 65536          # material nodes tracked at most (a hostile index is not followed further)
-QUIET = 0.12               # s without a datagram: what the server had to say has arrived
+QUIET = 0.12               # s without a datagram: what the server had to say has arrived (at most) ...
+QUIET_FLOOR = 0.02         # ... and at least: 4 round trips, measured from the ACKs, in between
 READ_BACK_QUIET = 1.0      # s of silence after which a read-back that disagrees is taken as complete
-TABLE_STEP = 32            # the reference server grows a node's table 32 slots at a time
 
 
-@dataclass
-class MaterialNode:
-    node_id: int
-    owner: int
-    name: Optional[str] = None
-    subscribed: bool = False
-    listing: bool = False            # subscribed only to learn the name
-    slots: dict = field(default_factory=dict)         # frag id -> the command's bytes, as received
-    fragments: dict = field(default_factory=dict)     # frag id -> Fragment
-    ours: dict = field(default_factory=dict)          # frag id -> [(bytes or None, Fragment)] sent, not yet echoed
-    foreign: list = field(default_factory=list)       # [(frag id, bytes or None)] others' changes
-    expect: dict = field(default_factory=dict)        # frag id -> (bytes, Fragment) of the layout pushed
-    changed_at: float = 0.0
-    high: int = -1                                    # the highest fragment id the server has echoed
-
-    def table_size(self) -> int:
-        """What the server's table holds at least (a lower bound from the
-        echoes: its table grows 32 slots at a time and never shrinks)."""
-        return -(-(self.high + 1) // TABLE_STEP) * TABLE_STEP
-
-
-class Session:
+class Session(Mirror):
     """Made by :func:`matc.verse.connect`; a context manager that ends with
     connect_terminate however it is left."""
 
@@ -57,26 +36,7 @@ class Session:
         self.surplus_destroyed = 0         # nodes a re-sent node_create made twice, destroyed again
         self.terminated: Optional[str] = None
         self.on_fragment: Optional[Callable] = None
-        transport.known = self._known
-        transport.skip = self._skip
-
-    def _skip(self, node_id: int) -> bool:
-        node = self.nodes.get(node_id)
-        return node is None or not node.subscribed or node.listing
-
-    def _known(self, address: bytes):
-        node = self.nodes.get(int.from_bytes(address[1:5], "big"))
-        if node is None:
-            return ()
-        fid = int.from_bytes(address[5:7], "big")
-        sent = node.ours.get(fid)
-        expected = node.expect.get(fid)
-        if not sent:
-            return (expected,) if expected is not None else ()
-        got = [x for x in sent if x[1] is not None]       # creates (a destroy has no fragment)
-        if expected is not None:
-            got.append(expected)
-        return got
+        self._hook(transport)
 
     # ------------------------------------------------------------------ plumbing
 
@@ -106,10 +66,11 @@ class Session:
             pass
         t.terminate(bye)
 
-    def pump(self, wait: float = 0.0) -> int:
-        """Send and receive for up to ``wait`` s; the number of commands that arrived."""
+    def pump(self, wait: float = 0.0, wake=None) -> int:
+        """Send and receive for up to ``wait`` s (less when descriptor ``wake``
+        becomes readable); the number of events that arrived."""
         t = self.transport
-        events = t.pump(wait)
+        events = t.pump(wait, wake)
         for ev in events:
             self._apply(ev)
         silent = time.monotonic() - t.last_in
@@ -121,7 +82,9 @@ class Session:
         return len(events)
 
     def _apply(self, ev) -> None:
-        if isinstance(ev, codec.NodeCreated):
+        if isinstance(ev, codec.FragmentSet):         # most of what arrives, so asked first
+            self._fragment(ev)
+        elif isinstance(ev, codec.NodeCreated):
             if ev.node_type != NODE_TYPE_MATERIAL or ev.node_id in self.nodes:
                 return
             if ev.owner == codec.OWNER_MINE and not self.creating and self.indexed:
@@ -137,40 +100,8 @@ class Session:
             node = self.nodes.get(ev.node_id)
             if node is not None:
                 node.name = ev.name
-        elif isinstance(ev, codec.FragmentSet):
-            self._fragment(ev)
         elif isinstance(ev, codec.Terminated):
             self.terminated = ev.message or "no reason given"
-
-    def _fragment(self, ev: codec.FragmentSet) -> None:
-        c = ev.command
-        node = self.nodes.get(c.node_id)
-        if node is None or not node.subscribed:
-            return
-        if c.frag_id == 0xFFFF:
-            self.diagnostics.append(codec.bad_data(self.transport.peer_text,
-                                               f"node {c.node_id} sent fragment id 0xFFFF, which names no "
-                                               "slot; ignored"))
-            return
-        raw = ev.raw if c.fragment is not None else None
-        if raw is None:
-            node.slots.pop(c.frag_id, None)
-            node.fragments.pop(c.frag_id, None)
-        else:
-            node.slots[c.frag_id] = raw
-            node.fragments[c.frag_id] = c.fragment
-            if c.frag_id > node.high:
-                node.high = c.frag_id
-        node.changed_at = time.monotonic()
-        sent = node.ours.get(c.frag_id)
-        for i, (cmd, _) in enumerate(sent or ()):
-            if cmd == raw:
-                del sent[:i + 1]        # ours, and what we sent before it
-                break
-        else:
-            node.foreign.append((c.frag_id, raw))
-        if self.on_fragment is not None:
-            self.on_fragment(node, c.frag_id, raw)
 
     def wait(self, done: Callable[[], bool], what: str, limit: Optional[float] = None) -> None:
         """Pump until ``done()``; E940 naming ``what`` after ``limit`` s (the timeout)."""
@@ -184,7 +115,16 @@ class Session:
     def settled(self) -> bool:
         """Everything sent is acknowledged, no gap is waiting and the server has been quiet."""
         t = self.transport
-        return t.idle and not t.naks and time.monotonic() - t.last_in >= QUIET
+        return t.idle and not t.naks and time.monotonic() - t.last_in >= self.quiet()
+
+    def quiet(self) -> float:
+        """Silence after which what the server had to say has arrived: four
+        of the shortest round trips seen (the server has ACKed all we sent, so
+        its answers went out with the ACKs or before; the smoothed round trip
+        counts the queueing of a push's burst), within QUIET_FLOOR..QUIET s.
+        A fixed QUIET cost each of a push's waits 0.12 s on localhost."""
+        rtt = self.transport.rtt_min
+        return QUIET if rtt is None else min(QUIET, max(QUIET_FLOOR, 4 * rtt))
 
     # ------------------------------------------------------------------ nodes
 
@@ -205,8 +145,9 @@ class Session:
                 break
         for node_id in [i for i, n in self.nodes.items() if n.name is None]:
             # A node that never says its name cannot be found by name: left out.
-            self.diagnostics.append(codec.bad_data(self.transport.peer_text,
-                                               f"material node {node_id} sent no name; left out"))
+            peer = self.transport.peer_text
+            self.diagnostics.append(codec.bad_data(peer, "the material node sent no name; left out",
+                                                   codec.node_place(peer, node_id)))
             del self.nodes[node_id]
         for node in self.nodes.values():
             if node.listing:
@@ -280,8 +221,19 @@ class Session:
                       fragment: Optional[Fragment] = None) -> None:
         """An m_fragment_create (``command``, its bytes, made from ``fragment``)
         or, with None, a destroy."""
-        node.ours.setdefault(frag_id, []).append((command, fragment))
-        self.transport.send(command if command is not None else codec.fragment_destroy(node.node_id, frag_id))
+        self.send_fragments(node, ((frag_id, command, fragment),))
+
+    def send_fragments(self, node: MaterialNode, items) -> None:
+        """send_fragment of each (frag id, command or None, fragment), queued at once."""
+        ours, commands = node.ours, []
+        for frag_id, command, fragment in items:
+            sent = ours.get(frag_id)
+            if sent:
+                sent.append((command, fragment))
+            else:
+                ours[frag_id] = [(command, fragment)]
+            commands.append(command if command is not None else codec.fragment_destroy(node.node_id, frag_id))
+        self.transport.send_many(commands)
 
     def read_back(self, nodes: list, agreed: Callable[[], bool], limit: Optional[float] = None) -> None:
         """Fresh subscriptions: forget the mirrors and let the server send all

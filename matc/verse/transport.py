@@ -57,6 +57,8 @@ class Transport(Packets):
         self.closed = False
         self.known = None                   # set by the session: what it sent, to recognise echoes
         self.skip = None                    # set by the session: nodes whose fragments it does not keep
+        self.taken = None                   # set by the session: stores an echo of its own in place
+        self.names = None                   # set by the session: a node's name, for where a diagnostic points
 
     def _open_socket(self) -> socket.socket:
         """A UDP socket on a fresh ephemeral port, connected to the server (so
@@ -94,13 +96,15 @@ class Transport(Packets):
         self.last_out = time.monotonic()
         self.stats.datagrams_out += 1
 
-    def recv_ready(self, wait: float) -> list[bytes]:
+    def recv_ready(self, wait: float, wake=None) -> list[bytes]:
+        """The datagrams that arrived within ``wait`` s; ``wake``: another
+        descriptor (a file watch) whose readiness ends the wait early."""
         got = []
         try:
-            r, _, _ = select.select([self.sock], [], [], max(wait, 0.0))
+            r, _, _ = select.select([self.sock] if wake is None else [self.sock, wake], [], [], max(wait, 0.0))
         except InterruptedError:
             return got
-        if not r:
+        if self.sock not in r:
             return got
         for _ in range(256):
             try:
@@ -136,17 +140,7 @@ class Transport(Packets):
                 return
             body = bytearray()
             self._control_into(body, now)
-            carried = []
-            while self.queue and self.unacked_bytes + len(body) < WINDOW_BYTES:
-                addr, gen, cmd = self.queue[0]
-                if not self._current(addr, gen):
-                    self.queue.popleft()
-                    continue
-                if 4 + len(body) + len(cmd) > MAX_DATAGRAM:
-                    break
-                self.queue.popleft()
-                body += cmd
-                carried.append((addr, gen, cmd))
+            carried = self._fill(body)
             self._datagram(bytes(body), carried, now)
             if not carried:
                 return
@@ -159,15 +153,17 @@ class Transport(Packets):
     def _datagram(self, body: bytes, carried: list, now: float) -> None:
         self.send_raw(crypto.xor_body(self._numbered(body, carried, now), self.key))
 
-    def pump(self, wait: float = 0.0) -> list:
-        """Send what is due, wait up to ``wait`` s for datagrams, and return
-        the commands that arrived (codec events, ACK/NAK handled here)."""
+    def pump(self, wait: float = 0.0, wake=None) -> list:
+        """Send what is due, wait up to ``wait`` s for datagrams (or ``wake``
+        to be readable), and return the commands that arrived (codec events,
+        ACK/NAK handled here)."""
         self.flush()
         events = []
-        for dgram in self.recv_ready(wait):
+        got = self.recv_ready(wait, wake)
+        for dgram in got:
             events.extend(self._receive(dgram))
-        if events:
-            self.flush()
+        if got:
+            self.flush()                # ACKs may have opened the window
         return events
 
     def _receive(self, dgram: bytes) -> list:
@@ -187,7 +183,8 @@ class Transport(Packets):
             return []
         now = time.monotonic()
         self._count_in(pid, now)
-        events, diags = codec.read_body(data, source=self.peer_text, known=self.known, skip=self.skip)
+        events, diags = codec.read_body(data, source=self.peer_text, known=self.known, skip=self.skip,
+                                           taken=self.taken, names=self.names)
         self.diagnostics.extend(diags)
         return self._settle(pid, events, now)
 

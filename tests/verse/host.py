@@ -70,7 +70,7 @@ WINDOW_BYTES = 100_000
 MAX_NAKS = 256
 
 
-@dataclass
+@dataclass(slots=True)
 class Fragment:
     type: int
     body: Optional[bytes]           # the field bytes relayed to subscribers; None: not sent (0-point ramp)
@@ -108,9 +108,9 @@ class Session:
     in_expected: int = 2
     out_next: int = 2
     stage_sent: float = 0.0
-    queue: collections.deque = field(default_factory=collections.deque)     # (seq, command, alone)
+    queue: collections.deque = field(default_factory=collections.deque)     # (seq, command, alone, address)
     latest: dict = field(default_factory=dict)      # address -> seq of the newest command for it
-    unacked: dict = field(default_factory=dict)     # packet id -> (sent at, [(seq, command, alone)], bytes)
+    unacked: dict = field(default_factory=dict)     # packet id -> (sent at, [queue items], bytes)
     unacked_bytes: int = 0
     acks: list = field(default_factory=list)        # ACK/NAK commands waiting to go out
     acks_since: float = 0.0
@@ -548,6 +548,15 @@ class VerseHost:
 
     def _command(self, s: Session, cmd: int, r: Reader) -> bool:
         """One command from a client; False stops the datagram (terminate, unknown command)."""
+        if cmd == codec.M_FRAGMENT:             # nearly all a push sends: asked first
+            node_id, frag_id, ftype = r.unpack(codec.FRAGMENT_HEAD)
+            if ftype > 15:
+                self.received["m_fragment_destroy"] += 1
+                self._fragment_destroy(node_id, frag_id)
+            else:
+                self._fragment_create(node_id, frag_id, ftype, *codec.read_fragment_body(r, ftype))
+                self.received["m_fragment_create"] += 1     # counted once read, as every command
+            return True
         name = codec.COMMAND_NAMES.get(cmd)
         if cmd == codec.TERMINATE:
             bye = r.string(512)
@@ -581,13 +590,6 @@ class VerseHost:
         elif cmd == codec.NODE_NAME_SET:
             node_id, text = r.u32(), r.string(512)
             self._name_set(node_id, text)
-        elif cmd == codec.M_FRAGMENT:
-            node_id, frag_id, ftype = r.u32(), r.u16(), r.u8()
-            if ftype > 15:
-                name = "m_fragment_destroy"
-                self._fragment_destroy(node_id, frag_id)
-            else:
-                self._fragment_create(node_id, frag_id, ftype, *codec.read_fragment_body(r, ftype))
         else:
             self.stats["unknown_commands"] += 1
             self.events.append(("unknown command", s.name, cmd))
@@ -689,21 +691,20 @@ class VerseHost:
         s.seq += 1
         address = ("alone", s.seq) if alone else codec.address_of(command)
         s.latest[address] = s.seq
-        s.queue.append((s.seq, command, alone))
+        s.queue.append((s.seq, command, alone, address))      # the address taken once, not at every look
 
     def _stale(self, s: Session, item) -> bool:
-        seq, command, alone = item
-        address = ("alone", seq) if alone else codec.address_of(command)
-        return s.latest.get(address) != seq
+        return s.latest.get(item[3]) != item[0]
 
     def _acked(self, s: Session, pid: int) -> None:
         entry = s.unacked.pop(pid, None)
         if entry is not None:
             s.rto = self.resend_after
             s.unacked_bytes -= entry[2]
+            latest = s.latest
             for item in entry[1]:
-                if not self._stale(s, item):
-                    s.latest.pop(codec.address_of(item[1]) if not item[2] else ("alone", item[0]), None)
+                if latest.get(item[3]) == item[0]:      # not stale (_stale, inline: once per command)
+                    del latest[item[3]]
 
     def _requeue(self, s: Session, pid: int, naks_too: bool = True) -> None:
         """Queue a datagram's commands again (NAKed, or not acknowledged in time); its own
@@ -727,19 +728,20 @@ class VerseHost:
         limit = codec.MAX_DATAGRAM - 4
         while True:
             body, items = bytearray(), []
-            while s.queue and s.unacked_bytes < WINDOW_BYTES:
-                item = s.queue[0]
-                if self._stale(s, item):
-                    s.queue.popleft()
+            queue, latest = s.queue, s.latest
+            while queue and s.unacked_bytes < WINDOW_BYTES:
+                item = queue[0]
+                seq, command, alone, address = item
+                if latest.get(address) != seq:          # stale (_stale, inline: once per command)
+                    queue.popleft()
                     continue
-                command, alone = item[1], item[2]
                 if len(command) > limit:
-                    s.queue.popleft()
+                    queue.popleft()
                     self.stats["too_big"] += 1
                     continue
                 if (alone and body) or len(body) + len(command) > limit:
                     break
-                s.queue.popleft()
+                queue.popleft()
                 body += command
                 items.append(item)
                 if alone:
@@ -758,7 +760,7 @@ class VerseHost:
             for nak in (a for a in acks if a[0] == codec.NAK):
                 s.seq += 1
                 s.latest[nak] = s.seq
-                items.append((s.seq, nak, False))
+                items.append((s.seq, nak, False, nak))
             self._send_datagram(s, b"".join(acks) + bytes(body), items, now)
 
     def _send_datagram(self, s: Session, body: bytes, items: list, now: float, encrypt: bool = True) -> None:
@@ -847,7 +849,10 @@ def main(argv=None) -> int:
     host = VerseHost(args.port, accounts=accounts, mode=args.mode).start()
     print(f"verse test host on {host.server}", flush=True)
     try:
-        host.wait_until(lambda h: False, args.seconds if args.seconds is not None else 1e9)
+        # plain sleeps: wait_until would wake at every datagram the host handles
+        end = None if args.seconds is None else time.monotonic() + args.seconds
+        while end is None or time.monotonic() < end:
+            time.sleep(1.0 if end is None else max(0.0, min(1.0, end - time.monotonic())))
     except KeyboardInterrupt:
         pass
     finally:
