@@ -153,6 +153,10 @@ def test_the_error_is_measured_in_steps_of_the_encoding():
     assert sampling.error_steps(ref + 0.001, ref, data)[0] == pytest.approx(0.255)
     half = sampling.encoding_for("exr")                    # one ulp of a half at 0.5 is 2^-11
     assert sampling.error_steps(ref + 2.0 ** -12, ref, half)[0] == pytest.approx(0.5)
+    # A float TIFF is judged as a float image, an integer one by its bits (the
+    # kinds are matc.imageio.files.KINDS' words: "tiff", never "tif").
+    assert sampling.encoding_for("tiff", pixel_type="float") == half
+    assert sampling.encoding_for("tiff").target == "16-bit"
     nan = np.array([np.nan, 1.0])
     assert sampling.error_steps(nan, nan, half)[0] == 0.0
     assert sampling.error_steps(nan, np.array([0.0, 1.0]), half)[0] == np.inf

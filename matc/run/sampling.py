@@ -106,11 +106,11 @@ class Encoding:
 
 def encoding_for(kind: Optional[str], bits: Optional[int] = None, role: str = "color",
                  pixel_type: Optional[str] = None) -> Encoding:
-    """The encoding of a file of ``kind`` ("png", "tif", "exr", "tx", "ktx2"; None: a
+    """The encoding of a file of ``kind`` ("png", "tiff", "exr", "tx", "ktx2"; None: a
     bake to memory, judged as a half EXR) with ``bits`` per channel (integer
     formats; default 8 for PNG and KTX2, 16 for TIFF) or a float ``pixel_type`` (a
     float TIFF), for a map of ``role``."""
-    if kind in (None, "exr", "tx") or (kind == "tif" and pixel_type is not None):
+    if kind in (None, "exr", "tx") or (kind == "tiff" and pixel_type is not None):
         return Encoding("half", False)
     if bits is None:
         bits = 8 if kind in ("png", "ktx2") else 16
