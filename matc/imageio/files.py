@@ -27,7 +27,9 @@ ROLES = ("color", "data")
 #: integer files, data maps linear everywhere.  Any other output label is a
 #: colour.  (Here, below the engines and the run layer, because both ask it.)
 MAP_ROLES = {"color": "color", "albedo": "color", "reflection": "data", "height": "data", "normal": "data",
-             "displacement": "data"}
+             "displacement": "data", "base_color": "color", "specular": "color", "metallic": "data",
+             "roughness": "data", "transmission": "data", "ior": "data", "opacity": "data", "orm": "data",
+             "hdrp_mask": "data", "urp_metallic": "data"}
 
 
 def map_role(name: str) -> str:
@@ -162,6 +164,8 @@ def image_spec(encoding: Encoding, channels: tuple, width: int, height: int, met
     spec.channelnames = channels
     spec.attribute("oiio:ColorSpace", encoding.color_space)
     spec.attribute("matc:role", encoding.role)
+    if "A" in channels:     # a packed map's A is data (smoothness), not coverage to premultiply by
+        spec.attribute("oiio:UnassociatedAlpha", 1)
     if encoding.compression is not None:
         spec.attribute("compression", encoding.compression)
     if encoding.kind == "exr":

@@ -17,6 +17,10 @@ that needs it; ``evaluate_roots`` takes the maps' roots in one walk.
                 reflection 1) minus (light 0, reflection 0), per channel
     height      the "displacement" output, one channel, normalised to [0, 1]
     normal      tangent-space normal from the displacement's slope
+    base_color, metallic, roughness, specular, transmission, ior, opacity,
+    orm, hdrp_mask, urp_metallic
+                the physically based maps, derived from the colour's lobe
+                weights (matc.run.pbr)
     LABEL       any other output label, as a --label bake
 """
 from __future__ import annotations
@@ -32,9 +36,10 @@ from matc.ir.printer import describe
 from matc.ir.context import BakeContext
 from matc.semantics.table import affine_in, meaning, read_links
 from matc.imageio.files import map_role
+from matc.run.pbr import DERIVED_MAPS, LobeWeights
 
 #: The maps matc defines beyond the material's own output labels.
-DEFINED_MAPS = ("color", "albedo", "normal", "height", "reflection")
+DEFINED_MAPS = ("color", "albedo", "normal", "height", "reflection", *DERIVED_MAPS)
 NORMAL_CONVENTIONS = ("opengl", "directx")
 HEIGHT_RANGES = ("normalized", "absolute")
 
@@ -73,10 +78,13 @@ class PlannedMap:
     """One map of a set: which fragment of the set's material it reads and
     how that becomes the file's channels."""
     name: str
-    kind: str           # "rgb": the root's colour; "height": its one channel; "normal": its slope
+    kind: str           # "rgb": the root's colour; "height": its one channel; "normal": its slope;
+                        # "derived": derive's formula of the inputs' colours (matc.run.pbr)
     root: int           # fragment id in SetPlan.material
     role: str           # "color" (sRGB in 8/16-bit files) or "data" (linear everywhere)
     channels: tuple
+    inputs: tuple = ()  # a derived map's fragments
+    derive: Optional[object] = None     # a derived map's matc.run.pbr.Derived
 
 
 @dataclass(frozen=True)
@@ -90,7 +98,8 @@ class SetPlan:
     @property
     def roots(self) -> list:
         """The fragments a band evaluates at the pixels' samples (each once)."""
-        return list(dict.fromkeys(m.root for m in self.maps if m.kind != "normal"))
+        return list(dict.fromkeys(r for m in self.maps if m.kind != "normal"
+                                  for r in (m.inputs if m.kind == "derived" else (m.root,))))
 
     @property
     def slope_root(self) -> Optional[int]:
@@ -167,6 +176,7 @@ class _Builder:
         self.material = material
         self.fragments = dict(material.fragments)
         self.choices: dict = {}
+        self.variants: dict = {}        # (root, key) -> the variant's root: each made once for all maps
         self.next_id = max(self.fragments, default=-1) + 1
         self.context = context
 
@@ -176,9 +186,19 @@ class _Builder:
         self.fragments[fid] = frag
         return fid
 
-    def variant(self, root: int, constants: dict) -> int:
+    def variant(self, root: int, constants, key=None) -> int:
         """The copy of ``root`` with the lighting fragments replaced by
-        ``constants``; only what depends on the lighting is copied."""
+        ``constants`` (type -> colour, or (id, fragment) -> colour); only what
+        depends on the lighting is copied.  A variant of the same ``key``
+        (None: one per call) is made once."""
+        if key is not None and (root, key) in self.variants:
+            return self.variants[(root, key)]
+        got = self._variant(root, constants if callable(constants) else (lambda fid, frag: constants[type(frag)]))
+        if key is not None:
+            self.variants[(root, key)] = got
+        return got
+
+    def _variant(self, root: int, constant_of) -> int:
         order = _needed(self.material, root, self.context)
         lit = _lit(self.material, order, self.context)
         if root not in lit:
@@ -189,7 +209,7 @@ class _Builder:
                 continue
             frag = self.material.fragments[fid]
             if meaning(frag).lighting:
-                r, g, b = constants[type(frag)]
+                r, g, b = constant_of(fid, frag)
                 new = Color(red=r, green=g, blue=b, span=frag.span, name=frag.name)
             else:
                 new = relink(frag, copies)
@@ -205,28 +225,47 @@ class _Builder:
         return SetPlan(self.material.with_fragments(self.fragments), ctx, maps, tuple(warnings))
 
 
+def _colour_map(name: str, material: Material, side: str, build: _Builder, warnings: list) -> PlannedMap:
+    """color, albedo or reflection: the colour output or one of its variants' weights."""
+    context = build.context
+    color = _root(material, "color", side, name)
+    if name == "color":
+        return PlannedMap(name, "rgb", color, "color", ("R", "G", "B"))
+    if name == "albedo":
+        warnings.extend(w for w in not_separable(material, color, context) if w not in warnings)
+        return PlannedMap(name, "rgb", build.variant(color, VARIANTS["albedo"], key="albedo"), map_role(name),
+                          ("R", "G", "B"))
+    on = build.variant(color, VARIANTS["reflection_on"], key="reflection_on")
+    off = build.variant(color, VARIANTS["reflection_off"], key="off")
+    # a colour without lighting has no reflection in it: its weight is 0, not the colour
+    weight = build.add(Color(red=0.0, green=0.0, blue=0.0) if on == off else
+                       Blender(type=BlendType.SUBTRACT, data_a=on, data_b=off))
+    return PlannedMap(name, "rgb", weight, map_role(name), ("R", "G", "B"))
+
+
+def _derived_map(name: str, material: Material, side: str, build: _Builder, lobes: dict,
+                 warnings: list) -> PlannedMap:
+    """A physically based map (matc.run.pbr), the colour's lobe weights planned once for all of them."""
+    if "weights" not in lobes:
+        color = _root(material, "color", side, name)
+        warnings.extend(w for w in not_separable(material, color, build.context) if w not in warnings)
+        lobes["weights"] = LobeWeights(build, color, build.variant(color, VARIANTS["albedo"], key="albedo"))
+    weights = lobes["weights"]
+    warnings.extend(w for w in weights.blended(material, name) if w not in warnings)
+    return weights.planned(name)
+
+
 def plan_set(material: Material, names, side: str, context: BakeContext) -> SetPlan:
     """The plan of maps ``names`` of ``material`` (MatcError: E901 for an
     unknown map, E701 for a map whose output the material lacks)."""
     labels = {o.label for _, o in material.outputs()}
     build = _Builder(material, context)
-    maps, warnings = [], []
+    maps, warnings, lobes = [], [], {}
     for name in dict.fromkeys(names):       # a map asked for twice is written once
         if name in ("color", "albedo", "reflection"):
-            color = _root(material, "color", side, name)
-            if name == "color":
-                maps.append(PlannedMap(name, "rgb", color, "color", ("R", "G", "B")))
-            elif name == "albedo":
-                warnings.extend(not_separable(material, color, context))
-                maps.append(PlannedMap(name, "rgb", build.variant(color, VARIANTS["albedo"]), map_role(name),
-                                       ("R", "G", "B")))
-            else:
-                on = build.variant(color, VARIANTS["reflection_on"])
-                off = build.variant(color, VARIANTS["reflection_off"])
-                # a colour without lighting has no reflection in it: its weight is 0, not the colour
-                weight = build.add(Color(red=0.0, green=0.0, blue=0.0) if on == off else
-                                   Blender(type=BlendType.SUBTRACT, data_a=on, data_b=off))
-                maps.append(PlannedMap(name, "rgb", weight, map_role(name), ("R", "G", "B")))
+            maps.append(_colour_map(name, material, side, build, warnings))
+        elif name in DERIVED_MAPS:
+            maps.append(_derived_map(name, material, side, build, lobes, warnings))
         elif name in ("height", "normal"):
             disp = _root(material, "displacement", side, name)
             maps.append(PlannedMap(name, "height", disp, map_role(name), ("Y",)) if name == "height"

@@ -124,6 +124,8 @@ def set_band(plan: SetPlan, settings: BakeSettings, options: MapOptions, rows: t
             out[m.name] = slopes
         elif m.kind == "height":
             out[m.name] = height_of(got[m.root])[..., None]
+        elif m.kind == "derived":
+            out[m.name] = m.derive.pixels([got[r] for r in m.inputs])
         else:
             out[m.name] = got[m.root]
     return out

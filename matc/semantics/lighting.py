@@ -35,6 +35,21 @@ def eta(frag: Transparency) -> float:
     return 1.0 / ior if (ior == ior and 0.0 < ior < math.inf) else 1.0
 
 
+def refraction_index(frag: Transparency) -> float:
+    """The refraction index the value uses: 1 / eta (1 where the field is not a positive finite number)."""
+    return 1.0 / eta(frag)
+
+
+def lobe_shape(frag) -> tuple:
+    """(roughness, index of refraction or None) of a reflection's or a
+    transparency's lobe, as a physically based material holds it: the
+    normal fall-off, which mixes (1 - f) of the sharp look-up with f of the
+    diffuse irradiance, stands for roughness f (0 a mirror, 1 diffuse; a
+    microfacet lobe of that roughness is a different shape, matc-bake(1));
+    a transparency's index is its refraction index."""
+    return (falloff(frag), refraction_index(frag) if isinstance(frag, Transparency) else None)
+
+
 def wrap(frag: Volume) -> tuple:
     """The volume's per-channel wrap: its colour, 0 where not a positive number."""
     return tuple(c if c == c and c > 0 else 0.0 for c in (frag.col_r, frag.col_g, frag.col_b))

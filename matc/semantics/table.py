@@ -94,6 +94,13 @@ class Meaning:
     #: (E700 where one lacks them); for a texture, its bitmap node
     layers: Callable = _nothing
     bitmap: Callable = lambda frag: None
+    #: the lobe of a physically based surface a lighting fragment stands for
+    #: ("diffuse", "specular", "transmission"): matc.run.pbr derives the
+    #: metallic, roughness, transmission and ior maps from each lobe's weight
+    lobe: Optional[str] = None
+    #: frag -> (roughness, index of refraction or None) of its lobe
+    #: (matc.semantics.lighting.lobe_shape); None for a diffuse lobe
+    lobe_shape: Callable = lambda frag: None
 
     @property
     def constant(self) -> bool:
@@ -108,15 +115,17 @@ def _matrix_reads(frag, fid=None, context=None):
     return arithmetic.matrix_reads(frag)
 
 
-_LIT = dict(lighting=True)
-_ENV_LIT = dict(lighting=True, reads_environment=True)
+_DIFFUSE = dict(lighting=True, lobe="diffuse")
+_ENV_DIFFUSE = dict(lighting=True, reads_environment=True, lobe="diffuse")
+_SPECULAR = dict(lighting=True, reads_environment=True, lobe="specular", lobe_shape=lighting.lobe_shape)
+_TRANSMISSION = dict(lighting=True, reads_environment=True, lobe="transmission", lobe_shape=lighting.lobe_shape)
 
 MEANINGS: dict[FragmentType, Meaning] = {
     FragmentType.COLOR: Meaning(arithmetic.color_value, False),
-    FragmentType.LIGHT: Meaning(lighting.light_value, True, **_ENV_LIT),
-    FragmentType.REFLECTION: Meaning(lighting.reflection_value, True, **_ENV_LIT),
-    FragmentType.TRANSPARENCY: Meaning(lighting.transparency_value, True, **_ENV_LIT),
-    FragmentType.VOLUME: Meaning(lighting.volume_value, True, **_LIT),
+    FragmentType.LIGHT: Meaning(lighting.light_value, True, **_ENV_DIFFUSE),
+    FragmentType.REFLECTION: Meaning(lighting.reflection_value, True, **_SPECULAR),
+    FragmentType.TRANSPARENCY: Meaning(lighting.transparency_value, True, **_TRANSMISSION),
+    FragmentType.VOLUME: Meaning(lighting.volume_value, True, **_DIFFUSE),
     FragmentType.VIEW: Meaning(surface.view_value, True),
     FragmentType.GEOMETRY: Meaning(surface.geometry_value, True, layers=_geometry_layers),
     FragmentType.TEXTURE: Meaning(surface.texture_value, True, required=_mapping, bitmap=_bitmap_node),

@@ -1,0 +1,191 @@
+"""The physically based maps of a texture set (matc-bake(1), MAPS), derived
+from the weights of the colour's lobes, all from the one evaluation.
+
+A colour is a weighted sum of lighting terms (semantics.table's ``lobe``):
+diffuse (light, volume), specular (reflection) and transmission
+(transparency).  Each lobe's weight is, as for the reflection map, the
+colour with that lobe's fragments white and every other lighting fragment
+black, minus the colour with all of them black; the albedo map is the
+diffuse weight (plus what has no lighting in it).  Where several reflections
+or transparencies of different fall-off or index carry weight, each group of
+equal shape gets its own weight, and roughness and ior are their means by
+weight.  The weights are fragments of the set's material, planned once for
+every derived map (the builder shares their variants), evaluated in the same
+walk as the other maps; the maps are numpy formulas of them per band.
+
+With |X| the mean of X's channels' magnitudes, A the albedo, R the specular
+weight, T the transmission weight and S = |A| + |R| + |T|:
+
+    metallic      |R| / S  (0 where S is 0)
+    transmission  |T| / S
+    opacity       1 - transmission
+    roughness     sum |W_g| f_g / sum |W_g| over the reflection and
+                  transparency groups g of fall-off f_g; 1 where none weighs
+    ior           sum |W_g| n_g / sum |W_g| over the transparency groups of
+                  index n_g; 1.5 where none weighs (glTF's default)
+    base_color    A + R + T: what a metallic-roughness base colour is
+                  (diffuse where dielectric, the reflection where metal,
+                  the tint of what is transmitted)
+    specular      R / max(R's channels): the reflection's tint, white where
+                  there is none (the dielectric specular colour)
+    orm           (1, roughness, metallic): no fragment defines occlusion
+    hdrp_mask     (metallic, 1, 1, 1 - roughness): HDRP's mask map
+    urp_metallic  (metallic, metallic, metallic, 1 - roughness)
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from matc.diagnostics import diag
+from matc.ir.fragments import Blender, BlendType, Color
+from matc.ir.printer import describe
+from matc.semantics.table import meaning
+
+DEFAULT_IOR = 1.5
+#: Maps of one channel, of three (a colour) and of four (packed with smoothness in A).
+_SCALAR = ("metallic", "roughness", "transmission", "ior", "opacity")
+_RGB = ("base_color", "specular", "orm")
+_RGBA = ("hdrp_mask", "urp_metallic")
+DERIVED_MAPS = (*_RGB[:2], *_SCALAR, "orm", *_RGBA)
+#: The maps that read the roughness and the ior, so warn where they blend lobes.
+_READ_ROUGHNESS = ("roughness", "orm", "hdrp_mask", "urp_metallic")
+_ONE, _ZERO = (1.0, 1.0, 1.0), (0.0, 0.0, 0.0)
+
+
+def channels_of(name: str) -> tuple:
+    return ("Y",) if name in _SCALAR else ("R", "G", "B") if name in _RGB else ("R", "G", "B", "A")
+
+
+@dataclass(frozen=True)
+class Derived:
+    """How one derived map is made of its inputs' pixels: the albedo, the
+    specular and the transmission weights, then one weight per group."""
+    name: str
+    shapes: tuple = ()          # per group: (lobe, roughness, ior or None)
+
+    def pixels(self, values: list) -> np.ndarray:
+        a, r, t, *groups = values
+        return FORMULAS[self.name](LobePixels(a, r, t, groups, self.shapes))
+
+
+class LobePixels:
+    """One band's lobe weights and the quantities the formulas share."""
+
+    def __init__(self, a, r, t, groups, shapes):
+        self.a, self.r, self.t, self.groups, self.shapes = a, r, t, groups, shapes
+        self.dtype = a.dtype
+
+    def mag(self, x) -> np.ndarray:
+        return np.abs(x).mean(axis=-1)
+
+    def fraction(self, x) -> np.ndarray:
+        with np.errstate(all="ignore"):
+            s = self.mag(self.a) + self.mag(self.r) + self.mag(self.t)
+            return np.clip(np.where(s > 0, self.mag(x) / s, 0.0), 0.0, 1.0).astype(self.dtype)
+
+    def blend(self, index: int, lobes: tuple, default: float) -> np.ndarray:
+        """The weighted mean of the groups' shape ``index`` over ``lobes`` (``default`` where none weighs)."""
+        total = np.zeros(self.a.shape[:-1], dtype=np.float64)
+        weighted = np.zeros_like(total)
+        for w, shape in zip(self.groups, self.shapes):
+            if shape[0] in lobes:
+                m = self.mag(w)
+                total += m
+                weighted += m * shape[index]
+        with np.errstate(all="ignore"):
+            return np.where(total > 0, weighted / total, default).astype(self.dtype)
+
+    def metallic(self):
+        return self.fraction(self.r)
+
+    def roughness(self):
+        return np.clip(self.blend(1, ("specular", "transmission"), 1.0), 0.0, 1.0)
+
+    def transmission(self):
+        return self.fraction(self.t)
+
+
+def _stack(*planes) -> np.ndarray:
+    return np.stack(planes, axis=-1)
+
+
+def _tint(p: LobePixels) -> np.ndarray:
+    with np.errstate(all="ignore"):
+        top = np.abs(p.r).max(axis=-1, keepdims=True)
+        return np.where(top > 0, np.abs(p.r) / top, 1.0).astype(p.dtype)
+
+
+FORMULAS = {
+    "metallic": lambda p: p.metallic()[..., None],
+    "roughness": lambda p: p.roughness()[..., None],
+    "transmission": lambda p: p.transmission()[..., None],
+    "opacity": lambda p: (1 - p.transmission())[..., None],
+    "ior": lambda p: p.blend(2, ("transmission",), DEFAULT_IOR)[..., None],
+    "base_color": lambda p: (p.a + p.r + p.t).astype(p.dtype),
+    "specular": _tint,
+    "orm": lambda p: _stack(np.ones_like(p.metallic()), p.roughness(), p.metallic()),
+    "hdrp_mask": lambda p: _stack(p.metallic(), np.ones_like(p.metallic()), np.ones_like(p.metallic()),
+                                  1 - p.roughness()),
+    "urp_metallic": lambda p: _stack(p.metallic(), p.metallic(), p.metallic(), 1 - p.roughness()),
+}
+
+
+class LobeWeights:
+    """The weight fragments of one colour, planned once for every derived
+    map of a set (``build`` is matc.run.maps's builder of the set's material)."""
+
+    def __init__(self, build, color: int, albedo: int):
+        from matc.engines.evaluate import needed
+        self.build, self.color = build, color
+        material = build.material
+        order = needed(material, color, build.context)
+        self.lobed = {fid: material.fragments[fid] for fid in order if meaning(material.fragments[fid]).lobe}
+        self.off = build.variant(color, lambda fid, frag: _ZERO, key="off")
+        self.inputs = [albedo, self.weight("specular", self._of_lobe("specular")),
+                       self.weight("transmission", self._of_lobe("transmission"))]
+        groups: dict = {}
+        for fid, frag in self.lobed.items():
+            m = meaning(frag)
+            if m.lobe != "diffuse":
+                groups.setdefault((m.lobe, *m.lobe_shape(frag)), []).append(fid)
+        self.groups = groups
+        self.shapes = tuple(groups)
+        for shape, fids in groups.items():
+            whole = self._of_lobe(shape[0])
+            # a lobe of one shape: its group's weight is the lobe's
+            self.inputs.append(self.inputs[1 if shape[0] == "specular" else 2] if len(fids) == len(whole)
+                               else self.weight(("group", *shape), fids))
+
+    def _of_lobe(self, lobe: str) -> list:
+        return [fid for fid, frag in self.lobed.items() if meaning(frag).lobe == lobe]
+
+    def weight(self, key, fids) -> int:
+        """The colour with the fragments ``fids`` white and the other lighting black, minus all of it black."""
+        chosen = set(fids)
+        on = self.build.variant(self.color, lambda fid, frag: _ONE if fid in chosen else _ZERO, key=key)
+        if on == self.off:      # a colour without these fragments has none of their weight
+            return self.build.add(Color(red=0.0, green=0.0, blue=0.0))
+        return self.build.add(Blender(type=BlendType.SUBTRACT, data_a=on, data_b=self.off))
+
+    def planned(self, name: str):
+        """The PlannedMap of derived map ``name``."""
+        from matc.run.maps import PlannedMap
+        from matc.imageio.files import map_role
+        return PlannedMap(name, "derived", self.inputs[0], map_role(name), channels_of(name),
+                          inputs=tuple(self.inputs), derive=Derived(name, self.shapes))
+
+    def blended(self, material, name: str) -> list:
+        """W711 where map ``name`` blends lobes of different roughness or index into one value per pixel."""
+        index, lobes, what = ((1, ("specular", "transmission"), "fall-offs") if name in _READ_ROUGHNESS else
+                              (2, ("transmission",), "refraction indices") if name == "ior" else (None, (), ""))
+        shapes = [s for s in self.shapes if s[0] in lobes]
+        if index is None or len({s[index] for s in shapes}) < 2:
+            return []
+        frags = [describe(fid, material.fragments[fid], material.ids_written)
+                 + f" ({shape[index]:g})" for shape in shapes for fid in self.groups[shape]]
+        first = next(fid for shape in shapes for fid in self.groups[shape])
+        return [diag("W711", f"{name} of material '{material.name}': {', '.join(frags)} have different {what}; "
+                             f"the map is their mean by weight at each pixel, which one lobe of an engine's "
+                             f"material only approximates", material.fragments[first].span)]
