@@ -1,0 +1,129 @@
+"""The physically based maps of a texture set (matc-bake(1), MAPS; matc.run.pbr):
+hand-worked values on small graphs, the documented formulas on every stdlib
+material, the packed maps' channels read back from their files."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+
+import matc
+from matc.engines.bands import BakeSettings
+
+ROOT = Path(__file__).resolve().parent.parent
+STDLIB = sorted(p for p in (ROOT / "matc" / "data" / "stdlib_materials").glob("*.mat") if p.name != "common.mat")
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+
+SCALARS = ("metallic", "roughness", "transmission", "ior", "opacity")
+
+
+def _baked(source, maps, n=4, **kw):
+    res = matc.bake_set(source, None, maps=maps, settings=BakeSettings(width=n, height=n, samples=1, **kw))
+    assert res.ok, res.diagnostics
+    return res
+
+
+def _material(colour: str):
+    return matc.Source(f"material m {{ output color(front: {colour}) }}\n", "m.mat")
+
+
+#: colour -> the derived maps' values, worked by hand from matc-bake(1)'s formulas.
+HAND_WORKED = [
+    # a pure reflection: metal, its fall-off the roughness, its colour the base colour and the tint
+    ("rgb(1, 0.66, 0.15) * reflection(falloff: 0.3)",
+     dict(metallic=1, roughness=0.3, transmission=0, opacity=1, ior=1.5, base_color=(1, 0.66, 0.15),
+          specular=(1, 0.66, 0.15))),
+    # a pure light term: a rough dielectric, no reflection (a white tint)
+    ("rgb(0.2, 0.4, 0.6) * light(direct_and_ambient)",
+     dict(metallic=0, roughness=1, transmission=0, opacity=1, base_color=(0.2, 0.4, 0.6), specular=(1, 1, 1))),
+    # a 50/50 mix of a grey light term and a grey reflection
+    ("mix(rgb(0.8, 0.8, 0.8) * light(), reflection(falloff: 0.4) * rgb(0.8, 0.8, 0.8), 0.5)",
+     dict(metallic=0.5, roughness=0.4, transmission=0, base_color=(0.8, 0.8, 0.8))),
+    # a transparency of index 1.5: all transmitted
+    ("transparency(falloff: 0.1, ior: 1.5)",
+     dict(metallic=0, roughness=0.1, transmission=1, opacity=0, ior=1.5, base_color=(1, 1, 1))),
+    # a quarter of it through a transparency of index 1.33, the rest lit paint
+    ("rgb(0.6, 0.6, 0.6) * light() * 0.75 + transparency(ior: 1.33) * rgb(0.45, 0.45, 0.45) * 0.5",
+     dict(metallic=0, transmission=0.225 / (0.45 + 0.225), ior=1.33)),
+    # two reflections of different fall-off: roughness by weight
+    ("reflection(falloff: 0.2) * 0.75 + reflection(falloff: 0.6) * 0.25",
+     dict(metallic=1, roughness=0.3)),
+    # no lighting at all: nothing to weigh
+    ("rgb(0.3, 0.3, 0.3)", dict(metallic=0, roughness=1, transmission=0, base_color=(0.3, 0.3, 0.3))),
+]
+
+
+@pytest.mark.parametrize("colour, expected", HAND_WORKED, ids=[c for c, _ in HAND_WORKED])
+def test_derived_maps_match_hand_worked_values(colour, expected):
+    px = _baked(_material(colour), list(expected)).pixels["m"]
+    for name, want in expected.items():
+        got = px[name]
+        assert got.shape == (4, 4, len(np.atleast_1d(want))), name
+        assert np.allclose(got, want, atol=1e-6), (name, got[0, 0], want)
+
+
+def test_packed_maps_hold_their_channels():
+    px = _baked(_material("mix(rgb(0.8, 0.8, 0.8) * light(), reflection(falloff: 0.4) * 0.8, 0.25)"),
+                ["orm", "hdrp_mask", "urp_metallic", "metallic", "roughness"]).pixels["m"]
+    m, r = px["metallic"][..., 0], px["roughness"][..., 0]
+    assert np.allclose(m, 0.25) and np.allclose(r, 0.4)
+    assert np.allclose(px["orm"], np.stack([np.ones_like(m), r, m], -1))
+    assert np.allclose(px["hdrp_mask"], np.stack([m, np.ones_like(m), np.ones_like(m), 1 - r], -1))
+    assert np.allclose(px["urp_metallic"], np.stack([m, m, m, 1 - r], -1))
+
+
+def test_blended_roughness_names_the_fragments():
+    res = _baked(_material("reflection(falloff: 0.2) * 0.5 + transparency(falloff: 0.6, ior: 1.4) * 0.5"),
+                 ["orm", "ior"])
+    w711 = [d for d in res.diagnostics if d.code == "W711"]
+    assert len(w711) == 1 and "reflection at 1:34 (0.2)" in w711[0].message
+    assert "transparency at 1:67 (0.6)" in w711[0].message and w711[0].span.col == 34
+    assert not [d for d in _baked(_material("reflection(falloff: 0.2) * 0.5"), ["orm"]).diagnostics
+                if d.code == "W711"]
+
+
+@pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
+def test_stdlib_maps_follow_the_documented_formulas(path):
+    """Each derived map against its formula (matc-bake(1)) of the albedo and
+    reflection maps, baked as maps of their own; T = base_color - A - R."""
+    res = matc.bake_set(str(path), None, maps=["albedo", "reflection", "base_color", *SCALARS, "orm"],
+                        settings=BakeSettings(width=4, height=4, samples=1))
+    assert res.ok, res.diagnostics
+    for px in res.pixels.values():
+        a, r = px["albedo"], px["reflection"]
+        t = px["base_color"] - a - r
+        mag = [np.abs(x).mean(-1) for x in (a, r, t)]
+        s = sum(mag)
+        metallic = np.where(s > 0, mag[1] / np.where(s > 0, s, 1), 0)
+        transmission = np.where(s > 0, mag[2] / np.where(s > 0, s, 1), 0)
+        assert np.allclose(px["metallic"][..., 0], np.clip(metallic, 0, 1), atol=1e-5)
+        assert np.allclose(px["transmission"][..., 0], np.clip(transmission, 0, 1), atol=1e-5)
+        assert np.allclose(px["opacity"][..., 0], 1 - px["transmission"][..., 0])
+        assert np.all((px["roughness"] >= 0) & (px["roughness"] <= 1))
+        assert np.all(px["ior"] >= 1)
+        assert np.allclose(px["orm"][..., 1:], np.concatenate([px["roughness"], px["metallic"]], -1))
+
+
+@pytest.mark.parametrize("ext, bits", [(".png", None), (".png", 16), (".tif", None), (".exr", None)])
+def test_packed_maps_channel_order_read_back(tmp_path, ext, bits):
+    """Each packed map's file read back with OpenImageIO: its channels in the
+    engines' order, linear (data), alpha not premultiplied."""
+    source = _material("mix(rgb(0.8, 0.8, 0.8) * light(), reflection(falloff: 0.4) * 0.8, 0.25)")
+    res = matc.bake_set(source, str(tmp_path / f"{{map}}{ext}"), maps=["orm", "hdrp_mask", "urp_metallic"],
+                        settings=BakeSettings(width=4, height=4, samples=1, bits=bits))
+    assert res.ok, res.diagnostics
+    m, r = 0.25, 0.4
+    want = {"orm": (1, r, m), "hdrp_mask": (m, 1, 1, 1 - r), "urp_metallic": (m, m, m, 1 - r)}
+    for name, values in want.items():
+        raw = oiio.ImageSpec()
+        raw.attribute("oiio:UnassociatedAlpha", 1)      # the stored values, as an engine's importer reads them
+        inp = oiio.ImageInput.open(str(tmp_path / f"{name}{ext}"), raw)
+        assert inp is not None, oiio.geterror()
+        spec, px = inp.spec(), inp.read_image(oiio.FLOAT)
+        inp.close()
+        assert spec.nchannels == len(values)
+        assert spec.get_string_attribute("matc:role") in ("data", "") or ext == ".tif"
+        step = 1 / 255 if bits is None and ext == ".png" else 1 / 65535 if ext != ".exr" else 1e-3
+        assert np.allclose(px, values, atol=step), (name, px[0, 0])
