@@ -46,13 +46,18 @@ def test_gltf_and_mtlx_bake_the_maps_they_need_and_pass_their_validators(tmp_pat
               "-f", "json")
     assert r.returncode == 0, r.stderr
     written = [m["map"] for m in json.loads(r.stdout)["sets"][0]["maps"]]
-    assert written == ["albedo", "normal", "height"]                 # asked for by the packages, none by --map
-    assert sorted(os.listdir(tmp_path / "maps")) == ["marble_albedo.png", "marble_height.png", "marble_normal.png"]
+    # asked for by the packages, none by --map: marble's polish reflects, so its base colour is base_color,
+    # with glTF's orm and MaterialX's metallic and roughness maps (matc-bake(1), PACKAGES)
+    assert written == ["base_color", "orm", "specular", "normal", "metallic", "roughness", "height"]
+    assert sorted(os.listdir(tmp_path / "maps")) == sorted(f"marble_{m}.png" for m in written)
     report = _validator_report(tmp_path / "marble.gltf")
     _clean(report)
     assert report["issues"]["numInfos"] == 0
     doc = json.loads((tmp_path / "marble.gltf").read_text())
-    assert [i["uri"] for i in doc["images"]] == ["maps/marble_albedo.png", "maps/marble_normal.png"]
+    # the specular tint is white (marble's reflection is grey): a default, no KHR_materials_specular
+    assert [i["uri"] for i in doc["images"]] == ["maps/marble_base_color.png", "maps/marble_orm.png",
+                                                 "maps/marble_normal.png"]
+    assert "extensionsUsed" not in doc
     assert _validated(tmp_path / "marble.mtlx")[1] == (True, "")
 
 
@@ -60,7 +65,8 @@ def test_gltf_and_mtlx_bake_the_maps_they_need_and_pass_their_validators(tmp_pat
 def test_maps_asked_for_come_first_and_a_glb_embeds_them(tmp_path):
     r = _bake(tmp_path, "--map", "color", "--map", "albedo", "-o", "{map}.png", "--gltf", "m.glb", "-f", "json")
     assert r.returncode == 0, r.stderr
-    assert [m["map"] for m in json.loads(r.stdout)["sets"][0]["maps"]] == ["color", "albedo", "normal"]
+    assert [m["map"] for m in json.loads(r.stdout)["sets"][0]["maps"]] == ["color", "albedo", "base_color", "orm",
+                                                                           "specular", "normal"]
     _clean(_validator_report(tmp_path / "m.glb"))
 
 
@@ -122,8 +128,8 @@ def test_a_package_over_an_input(tmp_path):
 
 
 def test_a_package_over_a_map_or_the_other_package(tmp_path):
-    os.symlink("m_albedo.png", tmp_path / "m.gltf")           # dangling: compared by where it leads
-    assert "m.gltf: it is the same file as m_albedo.png once symbolic links are followed, another output" in \
+    os.symlink("m_base_color.png", tmp_path / "m.gltf")           # dangling: compared by where it leads
+    assert "m.gltf: it is the same file as m_base_color.png once symbolic links are followed, another output" in \
         _refused(tmp_path, "-o", "m_{map}.png", "--gltf", "m.gltf", code="E900")
     os.symlink("p.gltf", tmp_path / "p.mtlx")
     assert "p.mtlx: it is the same file as p.gltf once" in \
@@ -213,3 +219,59 @@ def test_where_the_analysis_is_unsure_the_measured_seam_decides_and_a_note_says_
     gltf, mtlx, stderr = _wraps(tmp_path, str(src))
     assert "[W720]" in stderr and "the packages repeat them [N722]" in stderr and "mean per line" in stderr
     assert gltf == (10497, 10497) and mtlx == {"periodic"}
+
+
+#: material -> (glTF extensions, pbrMetallicRoughness entries that are textures, MaterialX inputs from images)
+PBR_PACKAGES = [
+    ("gold", ["KHR_materials_specular"], {"baseColorTexture", "metallicRoughnessTexture"},
+     {"base_color", "metalness", "specular_roughness", "specular_color"}),
+    ("glass", ["KHR_materials_transmission"], {"baseColorTexture"}, {"base_color", "transmission_color"}),
+    ("water", ["KHR_materials_ior", "KHR_materials_specular", "KHR_materials_transmission"],
+     {"baseColorTexture", "metallicRoughnessTexture"},
+     {"base_color", "metalness", "specular_roughness", "specular_color", "transmission", "transmission_color",
+      "normal"}),
+]
+
+
+@pytest.mark.parametrize("name, extensions, textures, images", PBR_PACKAGES, ids=[p[0] for p in PBR_PACKAGES])
+@pytest.mark.slow
+def test_reflecting_and_transmitting_materials_package_their_lobes(tmp_path, name, extensions, textures, images):
+    """gold, glass and water through --gltf and --mtlx: metalness, roughness,
+    transmission, ior and specular colour as textures or, where a map is one
+    value, factors; the glTF passes the Khronos validator, the MaterialX
+    document validate()."""
+    r = _bake(tmp_path, "-o", "{material}_{map}.png", "--gltf", "p.gltf", "--mtlx", "p.mtlx", "--samples", "1",
+              source=str(STDLIB / f"{name}.mat"))
+    assert r.returncode == 0, r.stderr
+    report = _validator_report(tmp_path / "p.gltf")
+    _clean(report)
+    doc = json.loads((tmp_path / "p.gltf").read_text())
+    assert doc["extensionsUsed"] == extensions
+    mat = doc["materials"][0]
+    pbr = mat["pbrMetallicRoughness"]
+    assert {k for k in pbr if k.endswith("Texture")} == textures
+    assert doc["images"][0]["uri"] == f"{name}_base_color.png"
+    if "metallicRoughnessTexture" in textures:
+        assert doc["images"][pbr["metallicRoughnessTexture"]["index"]]["uri"] == f"{name}_orm.png"
+    else:           # glass: one metalness and one roughness over the plane, as factors
+        assert 0 < pbr["metallicFactor"] < 0.1 and 0 < pbr["roughnessFactor"] < 0.1
+    if "KHR_materials_ior" in extensions:
+        assert mat["extensions"]["KHR_materials_ior"] == {"ior": 1.33}
+    mx, (ok, why) = _validated(tmp_path / "p.mtlx")
+    assert (ok, why) == (True, "")
+    surface = mx.getNode(f"{name}_surface")
+    assert {i.getName() for i in surface.getInputs() if i.getConnectedNode() is not None} == images
+    if name in ("glass", "water"):
+        ior = surface.getInput("specular_IOR").getValue()
+        assert ior == pytest.approx(1.5 if name == "glass" else 1.33)
+
+
+def test_a_clear_transparency_is_a_transmission_factor(tmp_path):
+    src = tmp_path / "clear.mat"
+    src.write_text("material clear { output color(front: transparency(falloff: 0.25, ior: 1.5)) }\n")
+    r = _bake(tmp_path, "-o", "{map}.png", "--gltf", "c.gltf", source=str(src))
+    assert r.returncode == 0, r.stderr
+    mat = json.loads((tmp_path / "c.gltf").read_text())["materials"][0]
+    assert mat["pbrMetallicRoughness"]["metallicFactor"] == 0.0
+    assert mat["pbrMetallicRoughness"]["roughnessFactor"] == 0.25
+    assert mat["extensions"] == {"KHR_materials_transmission": {"transmissionFactor": 1.0}}   # ior 1.5: glTF's own

@@ -113,9 +113,11 @@ def set_maps(wanted, kinds, material, side: str) -> tuple:
     ("gltf", "mtlx") for ``material`` (None: not known; it is then taken
     not to displace): matc bake's own choice (matc.backends.packages)."""
     from matc.backends.packages import with_package_maps
+    from matc.run.pbr import surface_lobes
     from matc.run.set_run import displaced
     return with_package_maps(tuple(wanted), [f"--{k}" for k in kinds],
-                             material is not None and displaced(material, side))
+                             material is not None and displaced(material, side),
+                             surface_lobes(material, side) if material is not None else ())
 
 
 def scratch_place(scratch: str) -> Callable[[str], str]:

@@ -38,12 +38,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from matc.backends.packages.needs import DEFAULT_IOR, IOR
 from matc.diagnostics import diag
 from matc.ir.fragments import Blender, BlendType, Color
 from matc.ir.printer import describe
 from matc.semantics.table import meaning
 
-DEFAULT_IOR = 1.5
 #: Maps of one channel, of three (a colour) and of four (packed with smoothness in A).
 _SCALAR = ("metallic", "roughness", "transmission", "ior", "opacity")
 _RGB = ("base_color", "specular", "orm")
@@ -64,6 +64,7 @@ class Derived:
     specular and the transmission weights, then one weight per group."""
     name: str
     shapes: tuple = ()          # per group: (lobe, roughness, ior or None)
+    metadata: tuple = ()        # what the file records besides: (attribute, value), ...
 
     def pixels(self, values: list) -> np.ndarray:
         a, r, t, *groups = values
@@ -174,18 +175,49 @@ class LobeWeights:
         from matc.run.maps import PlannedMap
         from matc.imageio.files import map_role
         return PlannedMap(name, "derived", self.inputs[0], map_role(name), channels_of(name),
-                          inputs=tuple(self.inputs), derive=Derived(name, self.shapes))
+                          inputs=tuple(self.inputs), derive=Derived(name, self.shapes, self.metadata(name)))
+
+    def indices(self) -> list:
+        """The transparencies' distinct refraction indices."""
+        return sorted({s[2] for s in self.shapes if s[0] == "transmission"})
+
+    def metadata(self, name: str) -> tuple:
+        """A transmission map records the index its packages take (glTF's
+        KHR_materials_ior holds one): its transparencies' (their mean where they differ)."""
+        found = self.indices()
+        if name != "transmission" or not found:
+            return ()
+        return ((IOR, repr(sum(found) / len(found))),)
 
     def blended(self, material, name: str) -> list:
         """W711 where map ``name`` blends lobes of different roughness or index into one value per pixel."""
         index, lobes, what = ((1, ("specular", "transmission"), "fall-offs") if name in _READ_ROUGHNESS else
-                              (2, ("transmission",), "refraction indices") if name == "ior" else (None, (), ""))
+                              (2, ("transmission",), "refraction indices") if name in ("ior", "transmission")
+                              else (None, (), ""))
         shapes = [s for s in self.shapes if s[0] in lobes]
         if index is None or len({s[index] for s in shapes}) < 2:
             return []
         frags = [describe(fid, material.fragments[fid], material.ids_written)
                  + f" ({shape[index]:g})" for shape in shapes for fid in self.groups[shape]]
         first = next(fid for shape in shapes for fid in self.groups[shape])
+        mean = ("the map is their mean by weight at each pixel" if name != "transmission" else
+                f"a package takes their mean, {self.metadata(name)[0][1]}")
         return [diag("W711", f"{name} of material '{material.name}': {', '.join(frags)} have different {what}; "
-                             f"the map is their mean by weight at each pixel, which one lobe of an engine's "
-                             f"material only approximates", material.fragments[first].span)]
+                             f"{mean}, which one lobe of an engine's material only approximates",
+                     material.fragments[first].span)]
+
+
+def surface_lobes(material, side: str) -> frozenset:
+    """The lobes ("specular", "transmission") that the material's colour
+    output on ``side`` may reach, whichever path its alternatives take: what
+    its packages hold besides a base colour (matc.backends.packages)."""
+    from matc.diagnostics import MatcError
+    from matc.engines.evaluate import output_root
+    from matc.passes import needed_fragments
+    from matc.semantics.table import read_links
+    try:
+        order = needed_fragments(material, output_root(material, "color", side),
+                                 lambda frag, fid: read_links(frag, fid, None))
+    except MatcError:       # no colour (the package refuses it) or a graph the bake refuses
+        return frozenset()
+    return frozenset(meaning(material.fragments[fid]).lobe for fid in order) - {None, "diffuse"}

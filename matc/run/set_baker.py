@@ -252,6 +252,22 @@ class _Sink:
     whole: Optional[np.ndarray] = None      # the map held until the end (baked to arrays)
     spool: Optional[HeightSpool] = None     # a height map's bands, until its range is known
     range: Optional[tuple] = None           # a height map's (min, max), once known
+    lows: Optional[np.ndarray] = None       # each channel's least and greatest value so far
+    highs: Optional[np.ndarray] = None
+
+    def span(self, px: np.ndarray) -> None:
+        flat = px.reshape(-1, px.shape[-1])
+        if not flat.size:
+            return
+        lo, hi = flat.min(axis=0), flat.max(axis=0)
+        self.lows = lo if self.lows is None else np.minimum(self.lows, lo)
+        self.highs = hi if self.highs is None else np.maximum(self.highs, hi)
+
+    def constant(self) -> Optional[tuple]:
+        """Every pixel's value where all are equal (and finite), else None."""
+        if self.lows is None or not np.all(self.lows == self.highs) or not np.all(np.isfinite(self.lows)):
+            return None
+        return tuple(float(str(v)) for v in self.lows)     # a float32's shortest decimal: 0.04, not 0.03999...
 
 
 def _sinks(plan: SetPlan, settings: BakeSettings, options: MapOptions, to_arrays: bool,
@@ -267,6 +283,8 @@ def _sinks(plan: SetPlan, settings: BakeSettings, options: MapOptions, to_arrays
             meta["matc:tileable"] = "true" if plan.tiles else "false"
         if m.kind == "normal":
             meta.update(normal_metadata(options))
+        if m.derive is not None:
+            meta.update(m.derive.metadata)
         sinks[m.name] = _Sink(m.role, m.channels, m.kind == "height", meta)
         if to_arrays:
             sinks[m.name].whole = np.empty((settings.height, settings.width, len(m.channels)), dtype=settings.dtype)
@@ -291,6 +309,7 @@ def _stream(plan: SetPlan, settings: BakeSettings, options: MapOptions, sinks: d
     """Every band of the set into its sinks (and the seam meters)."""
     for y0, y1, band in set_bands(plan, settings, options):
         for name, sink in sinks.items():
+            sink.span(band[name])
             if sink.whole is not None:
                 sink.whole[y0:y1] = band[name]
             elif sink.spool is not None:
@@ -335,7 +354,8 @@ def _written(plan: SetPlan, sinks: dict, paths: dict, meters: dict, settings: Ba
     return TextureSet(material_name, tuple(
         WrittenMap(material_name, m.name, paths[m.name], m.role, settings.width, settings.height, m.channels,
                    {k: v for k, v in sinks[m.name].meta.items() if k.startswith("matc:") and k not in kept},
-                   meters[m.name].seam() if m.name in meters else None)
+                   meters[m.name].seam() if m.name in meters else None,
+                   None if m.kind == "height" else sinks[m.name].constant())
         for m in plan.maps))
 
 

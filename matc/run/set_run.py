@@ -206,7 +206,9 @@ def set_layout(pattern: Optional[str], mats: list, maps: list, packages: tuple, 
     """The files of a run (E901 for a pattern that cannot name them)."""
     from matc.backends.packages import usage, with_package_maps
     kinds = [option for option, _ in packages]
-    maps_of = {m.name: list(with_package_maps(maps, kinds, displaced(m, side))) for m in mats}
+    from matc.run.pbr import surface_lobes
+    maps_of = {m.name: list(with_package_maps(maps, kinds, displaced(m, side), surface_lobes(m, side)))
+               for m in mats}
     packaged = package_outputs(packages, [m.name for m in mats])
     if packages and pattern is None:
         raise usage("a package refers to the map files it is made of: bake them to files (-o)")

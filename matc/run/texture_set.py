@@ -25,6 +25,9 @@ class WrittenMap:
     #: matc.run.seam.Seam of the pixels, measured where --tileable's
     #: analysis could not show that the map tiles (its metadata says false)
     seam: Optional[object] = None
+    #: the value of every pixel (per channel) where they are all equal: a
+    #: package writes it as a factor instead of the texture
+    constant: Optional[tuple] = None
 
 
 @dataclass(frozen=True)

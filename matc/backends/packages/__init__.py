@@ -12,16 +12,17 @@ leaves no file; and by the writer itself, on the maps that were written.
 from __future__ import annotations
 
 from matc.backends.packages.needs import (
-    ALWAYS, GLTF_IMAGE_SUFFIXES, HEIGHT_MAX, HEIGHT_MIN, HEIGHT_RANGE, NORMAL_CONVENTION, SUFFIXES, TILEABLE,
-    WHERE_DISPLACED, check_packages, height_span, map_problems, needed_maps, package_kind, package_kind_of,
-    package_problems, relative_reference, seam_note, set_problems, tileable, uri_reference, usage,
-    with_package_maps)
+    ALWAYS, BASE_COLOURS, GLTF_IMAGE_SUFFIXES, HEIGHT_MAX, HEIGHT_MIN, HEIGHT_RANGE, NORMAL_CONVENTION, SUFFIXES,
+    TILEABLE, WHERE_DISPLACED, WHERE_LOBES, base_colour, check_packages, constant, height_span, map_problems,
+    needed_maps, package_kind, package_kind_of, package_problems, relative_reference, seam_note, set_problems,
+    tileable, uri_reference, usage, with_package_maps)
 
 __all__ = [
-    "ALWAYS", "GLTF_IMAGE_SUFFIXES", "HEIGHT_MAX", "HEIGHT_MIN", "HEIGHT_RANGE", "NORMAL_CONVENTION",
-    "SUFFIXES", "TILEABLE", "WHERE_DISPLACED", "check_packages", "height_span", "map_problems", "needed_maps",
-    "package_kind", "package_kind_of", "package_problems", "relative_reference", "seam_note", "set_problems",
-    "tileable", "uri_reference", "usage", "with_package_maps", "package_bytes", "write_package"]
+    "ALWAYS", "BASE_COLOURS", "GLTF_IMAGE_SUFFIXES", "HEIGHT_MAX", "HEIGHT_MIN", "HEIGHT_RANGE",
+    "NORMAL_CONVENTION", "SUFFIXES", "TILEABLE", "WHERE_DISPLACED", "WHERE_LOBES", "base_colour", "check_packages",
+    "constant", "height_span", "map_problems", "needed_maps", "package_kind", "package_kind_of", "package_problems",
+    "relative_reference", "seam_note", "set_problems", "tileable", "uri_reference", "usage", "with_package_maps",
+    "package_bytes", "write_package"]
 
 
 def package_bytes(option: str, path: str, texture_set) -> bytes:

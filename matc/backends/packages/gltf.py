@@ -38,7 +38,8 @@ import numpy as np
 from matc.version import __version__
 from matc.diagnostics import MatcError, diag
 from matc.display import display_path
-from matc.backends.packages.needs import set_problems, tileable, uri_reference
+from matc.backends.packages.needs import (DEFAULT_IOR, IOR, base_colour, constant, set_problems, tileable,
+                                          uri_reference)
 
 # glTF's enumerations (the specification's values).
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
@@ -122,19 +123,50 @@ def _document(texture_set, image_of) -> tuple[dict, _Buffer]:
         return {"index": len(textures) - 1}
 
     name = texture_set.material
-    material = {"name": name, "pbrMetallicRoughness": {"baseColorTexture": texture(texture_set.get("albedo")),
-                                                        "metallicFactor": 0.0, "roughnessFactor": 1.0}}
+    material, used = surface(texture_set, texture)
     if normal is not None:
         material["normalTexture"] = texture(normal)
     wrap = REPEAT if tileable(texture_set) else CLAMP_TO_EDGE
     doc = {
         "asset": {"version": "2.0", "generator": f"matc {__version__}"},
+        **({"extensionsUsed": used} if used else {}),
         "scene": 0, "scenes": [{"name": name, "nodes": [0]}], "nodes": [{"name": name, "mesh": 0}],
         "meshes": [{"name": name, "primitives": [primitive]}], "materials": [material],
         "textures": textures, "images": images,
         "samplers": [{"magFilter": LINEAR, "minFilter": LINEAR_MIPMAP_LINEAR, "wrapS": wrap, "wrapT": wrap}],
     }
     return doc, buf
+
+
+def surface(texture_set, texture) -> tuple[dict, list]:
+    """The material's metallic-roughness surface and the extensions it uses:
+    a map whose pixels are all one value is a factor, any other a texture
+    (``texture(map)`` makes one).  The ORM map's G and B are glTF's
+    roughness and metalness; KHR_materials_transmission takes the
+    transmission map (R), KHR_materials_ior the index it records,
+    KHR_materials_specular the specular colour where it is not white."""
+    orm, t, spec = (texture_set.get(n) for n in ("orm", "transmission", "specular"))
+    pbr = {"baseColorTexture": texture(base_colour(texture_set))}
+    held = constant(orm, (1.0, 1.0, 0.0))
+    if held is not None:
+        pbr.update(metallicFactor=held[2], roughnessFactor=held[1])
+    else:
+        pbr.update(metallicRoughnessTexture=texture(orm), metallicFactor=1.0, roughnessFactor=1.0)
+    material: dict = {"name": texture_set.material, "pbrMetallicRoughness": pbr}
+    extensions: dict = {}
+    if t is not None and constant(t) != (0.0,):
+        extensions["KHR_materials_transmission"] = (
+            {"transmissionFactor": t.constant[0]} if t.constant is not None else
+            {"transmissionFactor": 1.0, "transmissionTexture": texture(t)})
+        if IOR in t.metadata and float(t.metadata[IOR]) != DEFAULT_IOR:
+            extensions["KHR_materials_ior"] = {"ior": float(t.metadata[IOR])}
+    if spec is not None and constant(spec) != (1.0, 1.0, 1.0):
+        extensions["KHR_materials_specular"] = (
+            {"specularColorFactor": list(spec.constant)} if spec.constant is not None else
+            {"specularColorTexture": texture(spec)})
+    if extensions:
+        material["extensions"] = extensions
+    return material, sorted(extensions)
 
 
 def _finish(doc: dict, buf: _Buffer, buffer: dict) -> dict:

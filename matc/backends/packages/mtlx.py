@@ -25,7 +25,8 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from matc.version import __version__
-from matc.backends.packages.needs import height_span, relative_reference, set_problems, tileable
+from matc.backends.packages.needs import (DEFAULT_IOR, IOR, base_colour, constant, height_span, relative_reference,
+                                          set_problems, tileable)
 
 MATERIALX_VERSION = "1.39"
 LINEAR_SUFFIXES = (".exr",)
@@ -51,6 +52,32 @@ def _number(x) -> str:
     return repr(float(x))
 
 
+def _value(values) -> str:
+    return ", ".join(_number(v) for v in values)
+
+
+def _lobes(texture_set, image) -> list:
+    """standard_surface's inputs of the set's physically based maps: a map
+    whose pixels are all one value as that value, any other as an image
+    (``image(map, type)`` makes one); without them a rough dielectric."""
+    base = image(base_colour(texture_set), "color3")
+    got = [_input("base_color", "color3", node=base)]
+    for name, port, default in (("metallic", "metalness", (0.0,)), ("roughness", "specular_roughness", (1.0,)),
+                                ("specular", "specular_color", None), ("transmission", "transmission", None)):
+        m = texture_set.get(name)
+        kind = "color3" if name == "specular" else "float"
+        if m is None and default is None:
+            continue
+        held = constant(m, default)
+        got.append(_input(port, kind, value=_value(held)) if held is not None else
+                   _input(port, kind, node=image(m, kind)))
+    t = texture_set.get("transmission")
+    if t is not None:       # what is transmitted is tinted by the base colour, as glTF's transmission is
+        got.append(_input("transmission_color", "color3", node=base))
+        got.append(_input("specular_IOR", "float", value=_number(float(t.metadata.get(IOR, DEFAULT_IOR)))))
+    return got
+
+
 def mtlx_document(texture_set, path: str) -> bytes:
     """The document at ``path`` (file names relative to it), as UTF-8 XML."""
     set_problems("--mtlx", texture_set)
@@ -69,9 +96,7 @@ def mtlx_document(texture_set, path: str) -> bytes:
             _input("uaddressmode", "string", value=address), _input("vaddressmode", "string", value=address)]))
         return name
 
-    surface = [_input("base", "float", value="1.0"),
-               _input("base_color", "color3", node=image(texture_set.get("albedo"), "color3")),
-               _input("metalness", "float", value="0.0"), _input("specular_roughness", "float", value="1.0")]
+    surface = [_input("base", "float", value="1.0"), *_lobes(texture_set, image)]
     normal = texture_set.get("normal")
     if normal is not None:
         lines.extend(_element("normalmap", f"{base}_normalmap", "vector3",

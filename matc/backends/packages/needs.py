@@ -19,6 +19,15 @@ SUFFIXES = {"gltf": (".gltf", ".glb"), "mtlx": (".mtlx",)}
 #: glTF has no displacement.
 ALWAYS = ("albedo",)
 WHERE_DISPLACED = {"gltf": ("normal",), "mtlx": ("normal", "height")}
+#: The maps of a physically based surface each package holds where the
+#: material's colour has the lobe (matc.run.pbr.surface_lobes); base_color
+#: then takes the albedo's place as the base colour.  Without either lobe the
+#: surface is a rough dielectric, metallic 0 and roughness 1: factors.
+WHERE_LOBES = {"gltf": {"specular": ("base_color", "orm", "specular"),
+                        "transmission": ("base_color", "orm", "transmission")},
+               "mtlx": {"specular": ("base_color", "metallic", "roughness", "specular"),
+                        "transmission": ("base_color", "roughness", "transmission")}}
+BASE_COLOURS = ("base_color", "albedo")
 #: glTF 2.0's core image formats (KTX2 needs an extension).
 GLTF_IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 
@@ -27,6 +36,8 @@ NORMAL_CONVENTION = "matc:normal_convention"      # "opengl" (+Y) or "directx" (
 TILEABLE = "matc:tileable"                        # true when opposite edges meet
 HEIGHT_RANGE = "matc:height_range"                # "normalized" (from [min, max] to [0, 1]) or "absolute"
 HEIGHT_MIN, HEIGHT_MAX = "matc:height_min", "matc:height_max"
+IOR = "matc:ior"                                  # a transmission map's refraction index
+DEFAULT_IOR = 1.5                                 # glTF's and standard_surface's own
 
 
 def _said_tileable(m) -> bool:
@@ -65,19 +76,30 @@ def height_span(metadata: Mapping):
     return float(metadata[HEIGHT_MIN]), float(metadata[HEIGHT_MAX])
 
 
-def needed_maps(kind: str, displaced: bool) -> tuple:
+def needed_maps(kind: str, displaced: bool, lobes=()) -> tuple:
     """The maps a ``kind`` package of a material is made of (``displaced``:
-    the material has a displacement output)."""
-    return ALWAYS + (WHERE_DISPLACED[kind] if displaced else ())
+    the material has a displacement output; ``lobes``: those its colour has)."""
+    lobed = [m for lobe in ("specular", "transmission") if lobe in lobes for m in WHERE_LOBES[kind][lobe]]
+    return tuple(dict.fromkeys([*(lobed or ALWAYS), *(WHERE_DISPLACED[kind] if displaced else ())]))
 
 
-def with_package_maps(maps, options, displaced: bool) -> tuple:
+def with_package_maps(maps, options, displaced: bool, lobes=()) -> tuple:
     """``maps`` (asked for) and, after them, those the packages of ``options``
     ("--gltf", "--mtlx") are made of that were not asked for."""
     wanted = list(maps)
     for option in options:
-        wanted += [m for m in needed_maps(package_kind_of(option), displaced) if m not in wanted]
+        wanted += [m for m in needed_maps(package_kind_of(option), displaced, lobes) if m not in wanted]
     return tuple(wanted)
+
+
+def base_colour(texture_set):
+    """The map a package's base colour is: base_color where the set has it, else the albedo."""
+    return next((m for m in (texture_set.get(n) for n in BASE_COLOURS) if m is not None), None)
+
+
+def constant(m, default=None):
+    """The one value of every pixel of map ``m`` (a tuple), or None; ``default`` where there is no map."""
+    return default if m is None else m.constant
 
 
 def usage(message: str) -> MatcError:
@@ -103,8 +125,9 @@ def map_problems(option: str, maps: Mapping[str, str], metadata: Mapping[str, Ma
     be made of: no base colour, an image glTF cannot hold, a DirectX normal
     map (glTF and MaterialX's normalmap both read +Y)."""
     kind = package_kind_of(option)
-    if "albedo" not in maps:
-        raise usage(f"{option}: the package's base colour is the albedo map, and the bake writes none")
+    if not any(m in maps for m in BASE_COLOURS):
+        raise usage(f"{option}: the package's base colour is the base_color or the albedo map, and the bake "
+                    "writes neither")
     if kind == "gltf":
         for name, written in maps.items():
             if Path(written).suffix.lower() not in GLTF_IMAGE_SUFFIXES:
