@@ -10,6 +10,7 @@ import OpenImageIO as oiio
 import pytest
 
 import matc
+from cli_support import matc as matc_cli
 from matc.engines.bands import BakeSettings
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -127,3 +128,83 @@ def test_packed_maps_channel_order_read_back(tmp_path, ext, bits):
         assert spec.get_string_attribute("matc:role") in ("data", "") or ext == ".tif"
         step = 1 / 255 if bits is None and ext == ".png" else 1 / 65535 if ext != ".exr" else 1e-3
         assert np.allclose(px, values, atol=step), (name, px[0, 0])
+
+
+BUMPY = """material bumpy {
+    u = geometry("map_u", "map_v", "")
+    output color(front: mix(rgb(0.8, 0.8, 0.8) * light(), reflection(falloff: 0.4) * 0.8, 0.25))
+    output displacement(front: u * 0.5)
+}
+"""
+M, R = 0.25, 0.4
+#: preset -> {file's {map} part: (the map, its channels' values; None: not constant)}, and the normal's convention
+PRESET_FILES = [
+    ("gltf", {"base_color": (3, None), "orm": (3, (1, R, M)), "normal": (3, None)}, "opengl"),
+    ("unreal", {"BC": (3, None), "ORM": (3, (1, R, M)), "N": (3, None), "H": (1, None)}, "directx"),
+    ("unity-hdrp", {"BaseMap": (3, None), "MaskMap": (4, (M, 1, 1, 1 - R)), "Normal": (3, None),
+                    "Height": (1, None)}, "opengl"),
+    ("unity-urp", {"BaseMap": (3, None), "MetallicMap": (4, (M, M, M, 1 - R)), "NormalMap": (3, None),
+                   "HeightMap": (1, None)}, "opengl"),
+    ("godot", {"albedo": (3, None), "orm": (3, (1, R, M)), "normal": (3, None), "heightmap": (1, None)}, "opengl"),
+]
+
+
+def _read(path):
+    raw = oiio.ImageSpec()
+    raw.attribute("oiio:UnassociatedAlpha", 1)
+    inp = oiio.ImageInput.open(str(path), raw)
+    assert inp is not None, oiio.geterror()
+    spec, px = inp.spec(), inp.read_image(oiio.FLOAT)
+    inp.close()
+    return spec, px
+
+
+@pytest.mark.parametrize("name, files, convention", PRESET_FILES, ids=[p[0] for p in PRESET_FILES])
+def test_presets_write_each_engines_maps_names_and_normals(tmp_path, name, files, convention):
+    """--preset: the engine's maps under its file names, packed masks in its
+    channel order (read back with OpenImageIO), its normal convention recorded."""
+    src = tmp_path / "bumpy.mat"
+    src.write_text(BUMPY)
+    res = matc.bake_set(str(src), str(tmp_path / "T_{material}_{map}.png"), maps=(), preset=name,
+                        settings=BakeSettings(width=4, height=4, samples=1))
+    assert res.ok, res.diagnostics
+    made = sorted(p.name for p in tmp_path.glob("T_*.png"))
+    assert made == sorted(f"T_bumpy_{part}.png" for part in files)
+    for part, (channels, values) in files.items():
+        spec, px = _read(tmp_path / f"T_bumpy_{part}.png")
+        assert spec.nchannels == channels, part
+        if values is not None:
+            assert np.allclose(px, values, atol=1 / 255), (part, px[0, 0])
+    normal = next(m for m in res.sets[0].maps if m.map == "normal")
+    assert normal.metadata["matc:normal_convention"] == convention
+
+
+def test_directx_normals_flip_green(tmp_path):
+    src = tmp_path / "ramp.mat"
+    src.write_text('material ramp { v = geometry("map_v", "map_v", "map_v")\n'
+                   '  output color(front: light())\n  output displacement(front: v * 0.5) }\n')
+    greens = {}
+    for name in ("gltf", "unreal"):
+        res = matc.bake_set(str(src), str(tmp_path / f"{name}_{{map}}.png"), maps=(), preset=name,
+                            settings=BakeSettings(width=4, height=4, samples=1))
+        assert res.ok, res.diagnostics
+        greens[name] = _read(tmp_path / f"{name}_{'N' if name == 'unreal' else 'normal'}.png")[1][..., 1]
+    assert np.all(greens["gltf"] < 0.45)            # the height rises up v: the normal leans to -v
+    assert np.allclose(greens["unreal"], 1 - greens["gltf"], atol=1 / 255)
+
+
+def test_an_unknown_preset_is_refused():
+    res = matc.bake_set(_material("light()"), None, maps=(), preset="cryengine")
+    assert [d.code for d in res.diagnostics] == ["E901"] and "gltf, unreal" in res.diagnostics[0].message
+
+
+@pytest.mark.parametrize("args, message", [
+    (("--preset", "unreal", "--normal-convention", "opengl"), "--preset unreal writes directx normal maps"),
+    (("--preset", "godot", "--label", "color"), "--preset bakes a texture set; --label is for a single output"),
+])
+def test_preset_usage_errors(tmp_path, args, message):
+    src = tmp_path / "m.mat"
+    src.write_text("material m { output color(front: light()) }\n")
+    r = matc_cli("bake", str(src), "-o", "{map}.png", "--size", "4", *args, text=True, cwd=tmp_path)
+    assert r.returncode == 2 and message in r.stderr, r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.mat"]

@@ -55,7 +55,12 @@ class _Progress:
               help="Output label to bake: color, displacement (a one-channel height), or another label.")
 @click.option("--map", "maps", multiple=True, metavar="MAP",
               help="A map of the texture set to write (repeatable): color, albedo, normal, height, "
-                   "reflection or an output label; all from one evaluation (matc-bake(1), TEXTURE SETS).")
+                   "reflection, base_color, metallic, roughness, specular, transmission, ior, opacity, the packed "
+                   "orm, hdrp_mask or urp_metallic, or an output label; all from one evaluation "
+                   "(matc-bake(1), TEXTURE SETS).")
+@click.option("--preset", type=click.Choice(["gltf", "unreal", "unity-hdrp", "unity-urp", "godot"]),
+              help="The maps an engine's material takes, its packed mask among them, in its normal convention "
+                   "and with its file names in {map}; implies --map (matc-bake(1), PRESETS).")
 @click.option("--normal-strength", type=FINITE, default=1.0, show_default=True,
               help="Scale of the slope in a normal map (1: the displacement in units of the plane).")
 @click.option("--normal-convention", type=click.Choice(["opengl", "directx"]), default="opengl",
@@ -115,7 +120,7 @@ class _Progress:
 def command(file, out, materials, label, maps, normal_strength, normal_convention, height_range, side, size,
             samples, precision, fmt, bits, compression, mipmap, engine, scene, layers, bitmaps, lights, environment,
             normal, view, alternative, time_, tileable, shrink_constant, gltf, mtlx, quiet, report, input_format,
-            color, approx_error=None):
+            color, preset=None, approx_error=None):
     """Bake FILE's material to a texture: its OUTPUT on the bake plane (the unit
     square, u right, v up, viewed head-on), lit by the bake context; or, with
     --map, a texture set of maps from one evaluation.
@@ -126,7 +131,8 @@ def command(file, out, materials, label, maps, normal_strength, normal_conventio
     width, height = size
     label_given = click.get_current_context().get_parameter_source("label") != click.core.ParameterSource.DEFAULT
     packages = {kind: path for kind, path in (("gltf", gltf), ("mtlx", mtlx)) if path is not None}
-    _refuse_mixed(maps, packages, label_given, shrink_constant, materials)
+    _refuse_mixed(maps or preset or (), packages, label_given, shrink_constant, materials)
+    _refuse_convention(preset, normal_convention)
     settings = api.BakeSettings(label=label, side=side, width=width, height=height, samples=samples,
                             precision=precision, pixel_type=fmt, bits=int(bits) if bits else None,
                             compression=compression, mipmap=mipmap, engine=engine, shrink_constant=shrink_constant,
@@ -136,12 +142,13 @@ def command(file, out, materials, label, maps, normal_strength, normal_conventio
                                  approx_error=approx_error)
     bar = _Progress(not quiet and sys.stderr.isatty(), f"{width}x{height}")
     try:
-        if maps or packages:
+        if maps or packages or preset:
             mopts = api.MapOptions(normal_strength=normal_strength, normal_convention=normal_convention,
                                    height_range=height_range)
             res = api.bake_set(file, out, maps=maps, materials=materials or None, settings=settings,
                                map_options=mopts, context=options, normal=normal, view=view,
-                               input_format=input_kind(input_format), progress=bar, packages=packages)
+                               input_format=input_kind(input_format), progress=bar, packages=packages,
+                               preset=preset)
         else:
             res = api.bake_texture(file, out, settings=settings, material=materials[0] if materials else None,
                                    context=options, normal=normal, view=view, input_format=input_kind(input_format),
@@ -149,17 +156,30 @@ def command(file, out, materials, label, maps, normal_strength, normal_conventio
     finally:
         bar.end()
     show(res.diagnostics, color, Severity.WARNING if quiet else Severity.NOTE)
-    if maps or packages:
+    if maps or packages or preset:
         _report_sets(res, report, quiet)
     else:
         _report_one(res, settings, report, quiet)
     raise SystemExit(res.exit_status())
 
 
+def _refuse_convention(preset, normal_convention: str) -> None:
+    """A usage error for --normal-convention against the preset's own."""
+    if preset is None or click.get_current_context().get_parameter_source("normal_convention") \
+            == click.core.ParameterSource.DEFAULT:
+        return
+    from matc.run.presets import PRESETS
+    wanted = PRESETS[preset].normal_convention
+    if normal_convention != wanted:
+        raise click.UsageError(f"--preset {preset} writes {wanted} normal maps; --normal-convention "
+                               f"{normal_convention} contradicts it")
+
+
 def _refuse_mixed(maps, packages: dict, label_given: bool, shrink_constant: bool, materials) -> None:
     """A usage error for options of a single bake given with a set's, or the reverse."""
     if (maps or packages) and (label_given or shrink_constant):
-        what = "--map bakes a texture set" if maps else f"--{next(iter(packages))} packages a texture set"
+        what = ("--preset bakes a texture set" if isinstance(maps, str) else "--map bakes a texture set" if maps
+                else f"--{next(iter(packages))} packages a texture set")
         raise click.UsageError(f"{what}; {'--label' if label_given else '--shrink-constant'}"
                                " is for a single output (bake a label as --map LABEL)")
     if not maps and not packages and len(materials) > 1:

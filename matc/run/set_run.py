@@ -62,9 +62,10 @@ def pattern_fields(pattern: str) -> set:
     return used
 
 
-def output_paths(pattern: str, materials: Sequence[str], maps: Sequence[str]) -> dict:
-    """(material, map) -> the file ``pattern`` names for it; E901 where two
-    maps would go to one file."""
+def output_paths(pattern: str, materials: Sequence[str], maps: Sequence[str], file_part=None) -> dict:
+    """(material, map) -> the file ``pattern`` names for it (``file_part(map)``:
+    the {map} part of its name, a preset's; None: the map's name); E901 where
+    two maps would go to one file."""
     used = pattern_fields(pattern)
     if len(maps) > 1 and "map" not in used:
         raise MatcError([diag("E901", f"{len(maps)} maps ({', '.join(maps)}) would all be written to "
@@ -76,7 +77,7 @@ def output_paths(pattern: str, materials: Sequence[str], maps: Sequence[str]) ->
     out, where = {}, {}
     for mat in materials:
         for m in maps:
-            path = pattern.format(material=file_name_part(mat), map=m)
+            path = pattern.format(material=file_name_part(mat), map=file_part(m) if file_part else m)
             key = os.path.normcase(os.path.abspath(path))
             if key in where:
                 a, b = where[key]
@@ -188,12 +189,12 @@ def package_options(packages) -> tuple:
     return tuple(packages)
 
 
-def _check_request(maps: list, packages: tuple, map_options, settings) -> None:
+def _check_request(maps: list, packages: tuple, map_options, settings, chosen=None) -> None:
     """What is wrong with the request itself, before anything is read."""
     from matc.engines.bands import check_settings
     from matc.run.sampling import AUTO
     from matc.run.set_baker import refuse_gl
-    if not maps and not packages:
+    if not maps and not packages and not chosen:
         raise MatcError([diag("E901", "no map to bake")])
     bad = map_options.problems()
     if bad:
@@ -202,19 +203,26 @@ def _check_request(maps: list, packages: tuple, map_options, settings) -> None:
     refuse_gl(settings.engine)
 
 
-def set_layout(pattern: Optional[str], mats: list, maps: list, packages: tuple, side: str) -> SetLayout:
-    """The files of a run (E901 for a pattern that cannot name them)."""
+def set_layout(pattern: Optional[str], mats: list, maps: list, packages: tuple, side: str,
+               chosen=None) -> SetLayout:
+    """The files of a run (E901 for a pattern that cannot name them): the
+    maps asked for, then the preset's (``chosen``, matc.run.presets), then
+    the packages'."""
     from matc.backends.packages import usage, with_package_maps
-    kinds = [option for option, _ in packages]
     from matc.run.pbr import surface_lobes
-    maps_of = {m.name: list(with_package_maps(maps, kinds, displaced(m, side), surface_lobes(m, side)))
-               for m in mats}
+    kinds = [option for option, _ in packages]
+
+    def wanted(m) -> list:
+        asked = [*maps, *(chosen.maps_for(displaced(m, side)) if chosen else ())]
+        return list(with_package_maps(list(dict.fromkeys(asked)), kinds, displaced(m, side), surface_lobes(m, side)))
+    maps_of = {m.name: wanted(m) for m in mats}
     packaged = package_outputs(packages, [m.name for m in mats])
     if packages and pattern is None:
         raise usage("a package refers to the map files it is made of: bake them to files (-o)")
     if pattern is None:
         return SetLayout(maps_of, None, packaged)
-    paths = output_paths(pattern, [m.name for m in mats], list(dict.fromkeys(sum(maps_of.values(), []))))
+    paths = output_paths(pattern, [m.name for m in mats], list(dict.fromkeys(sum(maps_of.values(), []))),
+                         chosen.file_part if chosen else None)
     return SetLayout(maps_of, paths, packaged, follow_maps=not pattern_fields(pattern),
                      follow_package={option: not pattern_fields(name) for option, name in packages})
 
@@ -287,7 +295,8 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
              materials: Optional[Sequence[str]] = None, settings=None, map_options=None,
              context: Optional[ContextOptions] = None, normal: Optional[str] = None,
              view: Optional[str] = None, input_format: Optional[str] = None,
-             progress: Optional[Callable[[str, int, int], None]] = None, packages=()) -> BakedSet:
+             progress: Optional[Callable[[str, int, int], None]] = None, packages=(),
+             preset: Optional[str] = None) -> BakedSet:
     """Bake the texture set ``maps`` (matc-bake(1), MAPS) of ``source``'s
     ``materials`` (None: every material) to the files ``pattern`` names
     ({material}, {map}) or, when ``pattern`` is None, to ``BakedSet.pixels``.
@@ -296,7 +305,9 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
     ``packages``: {"gltf": "a.gltf", "mtlx": "{material}.mtlx"}, written of
     each material's set after it (matc.backends.packages); the maps they are
     made of are baked too, and everything they would refuse is refused before
-    the first pixel."""
+    the first pixel.  ``preset`` ("unreal"...; matc.run.presets) adds the
+    engine's maps after ``maps``, names their files in its way and sets the
+    normal convention of ``map_options``."""
     from matc.engines.bands import BakeSettings
     from matc.run.maps import MapOptions
     from matc.run.set_baker import ENGINE_NOTE
@@ -306,7 +317,12 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
     got = BakedSet(engine=ENGINE_NOTE)
     try:
         maps, packages = list(dict.fromkeys(maps)), package_options(packages)
-        _check_request(maps, packages, map_options, settings)
+        chosen = None
+        if preset is not None:
+            from matc.run.presets import preset as find_preset
+            chosen = find_preset(preset)
+            map_options = dataclasses.replace(map_options, normal_convention=chosen.normal_convention)
+        _check_request(maps, packages, map_options, settings, chosen)
         scene = resolve_scene(options)
         compiled = compile_source(source, scene, options, input_format, got.diagnostics, materials)
         if compiled is None:
@@ -315,7 +331,7 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
         if not compiled.materials:
             raise no_material(source, "bake")
         mats = compiled.materials
-        layout = set_layout(pattern, mats, maps, packages, settings.side)
+        layout = set_layout(pattern, mats, maps, packages, settings.side, chosen)
         shipped = source_bitmaps(source, input_format, mats)
         read = [*got.imports, *shipped_files(shipped)]
         # every output of the run against every other, not one material's against its own
