@@ -48,8 +48,9 @@ print(json.dumps({{"seconds": seconds, "maxrss_kib": resource.getrusage(resource
 """
 
 
-def run(maps, size, samples, out) -> dict:
-    code = CHILD.format(root=str(ROOT), material=MATERIAL)
+def run(maps, size, samples, out, material: str = MATERIAL) -> dict:
+    """One bake of ``maps`` of ``material`` in a child process: its seconds and peak memory."""
+    code = CHILD.format(root=str(ROOT), material=material)
     done = subprocess.run([sys.executable, "-c", code, json.dumps([list(maps), size, samples, out])],
                           capture_output=True, text=True, check=True)
     return json.loads(done.stdout)

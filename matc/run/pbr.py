@@ -35,6 +35,7 @@ weight, T the transmission weight and S = |A| + |R| + |T|:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
@@ -66,46 +67,67 @@ class Derived:
     shapes: tuple = ()          # per group: (lobe, roughness, ior or None)
     metadata: tuple = ()        # what the file records besides: (attribute, value), ...
 
-    def pixels(self, values: list) -> np.ndarray:
-        a, r, t, *groups = values
-        return FORMULAS[self.name](LobePixels(a, r, t, groups, self.shapes))
+    def pixels(self, values: list, shared: Optional[dict] = None) -> np.ndarray:
+        """The map's pixels of its inputs' ``values``; ``shared`` (a dict kept for one band) holds what
+        the band's other derived maps of the same inputs already computed."""
+        key = (tuple(id(v) for v in values), self.shapes)
+        lobes = shared.get(key) if shared is not None else None
+        if lobes is None:
+            a, r, t, *groups = values
+            lobes = LobePixels(a, r, t, groups, self.shapes)
+            if shared is not None:
+                shared[key] = lobes
+        return FORMULAS[self.name](lobes)
 
 
 class LobePixels:
-    """One band's lobe weights and the quantities the formulas share."""
+    """One band's lobe weights and the quantities the formulas share, each computed once."""
 
     def __init__(self, a, r, t, groups, shapes):
         self.a, self.r, self.t, self.groups, self.shapes = a, r, t, groups, shapes
         self.dtype = a.dtype
+        self.known: dict = {}
 
     def mag(self, x) -> np.ndarray:
-        return np.abs(x).mean(axis=-1)
+        """|x|: the mean of its channels' magnitudes (three planes added: a reduction along them is slower)."""
+        key = ("mag", id(x))
+        if key not in self.known:
+            third = self.dtype.type(1.0 / 3.0)
+            self.known[key] = (np.abs(x[..., 0]) + np.abs(x[..., 1]) + np.abs(x[..., 2])) * third
+        return self.known[key]
 
     def fraction(self, x) -> np.ndarray:
         with np.errstate(all="ignore"):
-            s = self.mag(self.a) + self.mag(self.r) + self.mag(self.t)
-            return np.clip(np.where(s > 0, self.mag(x) / s, 0.0), 0.0, 1.0).astype(self.dtype)
+            if "sum" not in self.known:
+                self.known["sum"] = self.mag(self.a) + self.mag(self.r) + self.mag(self.t)
+            s = self.known["sum"]
+            return np.clip(np.where(s > 0, self.mag(x) / s, 0), 0, 1).astype(self.dtype, copy=False)
 
     def blend(self, index: int, lobes: tuple, default: float) -> np.ndarray:
         """The weighted mean of the groups' shape ``index`` over ``lobes`` (``default`` where none weighs)."""
-        total = np.zeros(self.a.shape[:-1], dtype=np.float64)
+        total = np.zeros(self.a.shape[:-1], dtype=self.dtype)
         weighted = np.zeros_like(total)
         for w, shape in zip(self.groups, self.shapes):
             if shape[0] in lobes:
                 m = self.mag(w)
                 total += m
-                weighted += m * shape[index]
+                weighted += m * self.dtype.type(shape[index])
         with np.errstate(all="ignore"):
-            return np.where(total > 0, weighted / total, default).astype(self.dtype)
+            return np.where(total > 0, weighted / total, self.dtype.type(default)).astype(self.dtype, copy=False)
+
+    def _once(self, name: str, make):
+        if name not in self.known:
+            self.known[name] = make()
+        return self.known[name]
 
     def metallic(self):
-        return self.fraction(self.r)
+        return self._once("metallic", lambda: self.fraction(self.r))
 
     def roughness(self):
-        return np.clip(self.blend(1, ("specular", "transmission"), 1.0), 0.0, 1.0)
+        return self._once("roughness", lambda: np.clip(self.blend(1, ("specular", "transmission"), 1.0), 0, 1))
 
     def transmission(self):
-        return self.fraction(self.t)
+        return self._once("transmission", lambda: self.fraction(self.t))
 
 
 def _stack(*planes) -> np.ndarray:

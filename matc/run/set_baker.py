@@ -118,14 +118,15 @@ def set_band(plan: SetPlan, settings: BakeSettings, options: MapOptions, rows: t
         pts, shape = corner_points(settings, rows, ctx)
         h = height_of(evaluate_tiled(plan.material, [plan.slope_root], settings, ctx, pts)[0]).reshape(shape)
         slopes = normal_from_corners(h, settings, options)
-    out = {}
+    out: dict = {}
+    shared: dict = {}       # what the band's derived maps have in common (matc.run.pbr)
     for m in plan.maps:
         if m.kind == "normal":
             out[m.name] = slopes
         elif m.kind == "height":
             out[m.name] = height_of(got[m.root])[..., None]
         elif m.kind == "derived":
-            out[m.name] = m.derive.pixels([got[r] for r in m.inputs])
+            out[m.name] = m.derive.pixels([got[r] for r in m.inputs], shared)
         else:
             out[m.name] = got[m.root]
     return out
@@ -252,22 +253,22 @@ class _Sink:
     whole: Optional[np.ndarray] = None      # the map held until the end (baked to arrays)
     spool: Optional[HeightSpool] = None     # a height map's bands, until its range is known
     range: Optional[tuple] = None           # a height map's (min, max), once known
-    lows: Optional[np.ndarray] = None       # each channel's least and greatest value so far
-    highs: Optional[np.ndarray] = None
+    first: Optional[np.ndarray] = None      # the first pixel, while every pixel so far equals it
+    varies: bool = False                    # a pixel differs from the first (checked no further)
 
     def span(self, px: np.ndarray) -> None:
         flat = px.reshape(-1, px.shape[-1])
-        if not flat.size:
+        if self.varies or not flat.size:
             return
-        lo, hi = flat.min(axis=0), flat.max(axis=0)
-        self.lows = lo if self.lows is None else np.minimum(self.lows, lo)
-        self.highs = hi if self.highs is None else np.maximum(self.highs, hi)
+        if self.first is None:
+            self.first = flat[0].copy()
+        self.varies = not np.array_equal(flat, np.broadcast_to(self.first, flat.shape))
 
     def constant(self) -> Optional[tuple]:
         """Every pixel's value where all are equal (and finite), else None."""
-        if self.lows is None or not np.all(self.lows == self.highs) or not np.all(np.isfinite(self.lows)):
+        if self.varies or self.first is None or not np.all(np.isfinite(self.first)):
             return None
-        return tuple(float(str(v)) for v in self.lows)     # a float32's shortest decimal: 0.04, not 0.03999...
+        return tuple(float(str(v)) for v in self.first)     # a float32's shortest decimal: 0.04, not 0.03999...
 
 
 def _sinks(plan: SetPlan, settings: BakeSettings, options: MapOptions, to_arrays: bool,

@@ -1,0 +1,74 @@
+"""A full physically based texture set against the albedo map alone, in one run.
+
+    python bench/bench_pbr.py [--size 2048] [--samples 1] [--repeat 1] [--material FILE]
+
+Bakes a material that is lit and reflects (by default a noise + ramp stone
+whose light and two reflections are weighed by a noise mask, so every
+derived map varies; --material: a .mat file's first material) once its
+albedo alone and once the set albedo, normal, height, roughness, metallic
+and orm (matc.bake_set: the lobe weights are fragments planned once and
+evaluated in the one walk with the other maps; matc.run.pbr), each in a
+child process of its own (bench_maps's), to PNG files and to memory, and
+prints the times and their ratios (target <= 2x).  To files the set also
+encodes six PNGs instead of one (about 0.2 to 0.7 s a megapixel each on
+one core), which no sharing of the evaluation saves; to memory the ratio is
+the evaluation's.  --repeat takes the best of several runs of each.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import bench_maps  # noqa: E402  (this directory's, for its child process)
+
+MATERIAL = """material polished {
+    uv    = geometry("map_u", "map_v", "")
+    n     = noise(perlin, uv * 8)
+    stone = ramp(n, channel: red, mode: smooth) {
+        0.0: rgb(0.10, 0.10, 0.12)
+        0.5: rgb(0.85, 0.85, 0.80)
+        1.0: rgb(1, 1, 1)
+    }
+    mask  = noise(perlin, uv * 3)
+    shine = mix(reflection(falloff: 0.1) * rgb(1.0, 0.7, 0.2), reflection(falloff: 0.5), mask)
+    output color(front: mix(stone * light(direct_and_ambient, falloff: 0.1), shine, mask))
+    output displacement(front: n * 0.02)
+}
+"""
+FULL = ("albedo", "normal", "height", "roughness", "metallic", "orm")
+
+
+def best(maps, args, out, material) -> float:
+    return min(bench_maps.run(maps, args.size, args.samples, out, material=material)["seconds"]
+               for _ in range(args.repeat))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--size", type=int, default=2048)
+    ap.add_argument("--samples", type=int, default=1)
+    ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--material", help="a .mat file (imports resolved beside it); default: the built-in stone")
+    args = ap.parse_args(argv)
+    material = MATERIAL
+    if args.material:
+        path = Path(args.material).resolve()
+        material = path.read_text().replace('import "', f'import "{path.parent.as_posix()}/')
+    times = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for where, out in (("files", str(Path(tmp) / "{material}_{map}.png")), ("memory", None)):
+            times[where] = (best(("albedo",), args, out, material), best(FULL, args, out, material))
+    print(f"{args.size}x{args.size}, {args.samples} sample(s), numpy engine, "
+          f"{args.material or 'the built-in stone'}")
+    for where, (albedo, full) in times.items():
+        print(f"  to {where:<7} albedo alone {albedo:7.2f} s   {', '.join(FULL)} {full:7.2f} s   "
+              f"ratio {full / albedo:.2f}x (target <= 2x)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
