@@ -106,10 +106,12 @@ class _Progress:
               help="Opposite edges meet: noise over u and v becomes periodic (W720 names what cannot tile).")
 @click.option("--shrink-constant", is_flag=True, help="Write a bake whose pixels are all equal as 1x1.")
 @click.option("--gltf", "gltf", type=click.Path(dir_okay=False), metavar="FILE.gltf|FILE.glb",
-              help="Also write a glTF 2.0 asset: a quad carrying the set (albedo, normal) as its material; "
-                   "implies --map (matc-bake(1), PACKAGES).")
+              help="Also write a glTF 2.0 asset: a quad carrying the set (albedo or base_color, normal; orm, "
+                   "transmission, specular where it reflects or transmits) as its material; implies --map "
+                   "(matc-bake(1), PACKAGES).")
 @click.option("--mtlx", "mtlx", type=click.Path(dir_okay=False), metavar="FILE.mtlx",
-              help="Also write a MaterialX document: image nodes (albedo, normal, height) feeding a "
+              help="Also write a MaterialX document: image nodes (albedo or base_color, normal, height; "
+                   "metallic, roughness, specular, transmission where it reflects or transmits) feeding a "
                    "standard_surface; implies --map.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no notes.")
 @click.option("-f", "--format", "report", type=click.Choice(["text", "json"]), default="text", show_default=True,

@@ -10,14 +10,15 @@ baked at plane point (u, v) is the one glTF reads there.  TANGENT is +X (+U)
 with w = +1, so the bitangent N x T is +Y (+V), the "up" of an OpenGL
 normal map, which is what glTF's normalTexture is.
 
-Material: baseColorTexture is the albedo map (sRGB); normalTexture the
-normal map (linear, +Y), where the set has one.  Verse's fragments define a
-diffuse surface (light's normal fall-off and the perfect mirror of
-reflection have no roughness or metalness to bake), so the material is a
-dielectric (metallicFactor 0) of roughnessFactor 1 with no
-metallicRoughnessTexture; no fragment defines occlusion or emission, and a
-baked "reflection" map is the environment's mirror image, which no glTF
-slot holds.  glTF has no displacement: a height map is not part of it.
+Material: baseColorTexture is the base_color map where the set has one
+(the colour reflects or transmits), else the albedo (sRGB); normalTexture
+the normal map (linear, +Y), where the set has one.  Metalness and
+roughness are the orm map's B and G (matc.run.pbr derives them from the
+fragments' lobe weights), transmission, ior and the specular colour
+extensions (:func:`surface`); a map of one value is a factor.  A set
+without them is a dielectric (metallicFactor 0) of roughnessFactor 1; no
+fragment defines occlusion or emission, and a baked "reflection" map is
+the environment's mirror image, which no glTF slot holds.  glTF has no displacement: a height map is not part of it.
 Samplers repeat where the set is tileable and clamp to the edge otherwise
 (a repeating sampler would blend an untileable texture's opposite edges at
 the quad's border).

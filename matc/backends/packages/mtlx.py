@@ -1,7 +1,7 @@
 """A MaterialX document of a texture set: image nodes feeding a
 standard_surface, and a surfacematerial that binds it.
 
-- albedo: an ``image`` of type color3 into ``base_color`` (base 1), with
+- albedo (or base_color): an ``image`` of type color3 into ``base_color`` (base 1), with
   colorspace ``srgb_texture`` where its file is sRGB-encoded (8- and 16-bit
   files) and ``lin_rec709`` where it is linear (EXR); the document's
   working colour space is lin_rec709.
@@ -12,8 +12,11 @@ standard_surface, and a surfacematerial that binds it.
   a ``remap`` back to the baked distances where the file was normalised
   (its recorded range), so the displacement is the material's own.
 
-Verse defines a diffuse surface (see matc.backends.packages.gltf), so
-metalness is 0 and specular_roughness 1, as in the glTF package.  MaterialX's
+- base_color, metallic, roughness, specular, transmission (matc.run.pbr),
+  where the set has them: base_color, metalness, specular_roughness,
+  specular_color, transmission (and transmission_color, specular_IOR);
+  a map of one value as that value; without them metalness 0 and
+  specular_roughness 1, as in the glTF package.  MaterialX's
 texture coordinates start at the bottom-left like the bake plane's, so the
 images are read as baked.  Address modes are periodic where the set is
 tileable and clamp otherwise.  File names are relative to the document.
