@@ -208,3 +208,16 @@ def test_preset_usage_errors(tmp_path, args, message):
     r = matc_cli("bake", str(src), "-o", "{map}.png", "--size", "4", *args, text=True, cwd=tmp_path)
     assert r.returncode == 2 and message in r.stderr, r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.mat"]
+
+
+@pytest.mark.parametrize("name, bits, ok", [("ior.png", None, False), ("ior.tif", None, False),
+                                            ("ior.tif", "float", True), ("ior.exr", None, True)])
+def test_an_ior_map_is_refused_where_it_would_clip(tmp_path, name, bits, ok):
+    res = matc.bake_set(_material("transparency(ior: 1.33)"), str(tmp_path / name), maps=["ior"],
+                        settings=BakeSettings(width=4, height=4, samples=1, pixel_type=bits))
+    if ok:
+        assert res.ok, res.diagnostics
+        assert np.allclose(_read(tmp_path / name)[1], 1.33, atol=1e-3)
+    else:
+        assert [d.code for d in res.diagnostics] == ["E901"] and "clips" in res.diagnostics[0].message
+        assert list(tmp_path.iterdir()) == []

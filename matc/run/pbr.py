@@ -50,6 +50,8 @@ _SCALAR = ("metallic", "roughness", "transmission", "ior", "opacity")
 _RGB = ("base_color", "specular", "orm")
 _RGBA = ("hdrp_mask", "urp_metallic")
 DERIVED_MAPS = (*_RGB[:2], *_SCALAR, "orm", *_RGBA)
+#: The maps whose values go above 1 (an integer file would clip them).
+ABOVE_ONE = ("ior",)
 #: The maps that read the roughness and the ior, so warn where they blend lobes.
 _READ_ROUGHNESS = ("roughness", "orm", "hdrp_mask", "urp_metallic")
 _ONE, _ZERO = (1.0, 1.0, 1.0), (0.0, 0.0, 0.0)

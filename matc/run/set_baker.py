@@ -403,9 +403,15 @@ def _heights(plan: SetPlan) -> list:
 
 def check_paths(paths: dict, roles: dict, settings: BakeSettings) -> None:
     """E901 for a map whose file's extension matc does not write, or whose
-    pixel options make no sense for it (``roles``: map -> role)."""
+    pixel options make no sense for it (``roles``: map -> role), or that
+    would clip its values (an ior map in an integer file)."""
+    from matc.display import display_path
+    from matc.run.pbr import ABOVE_ONE
     for (_, name), path in paths.items():
-        map_encoding(path, roles.get(name, "color"), settings)
+        if map_encoding(path, roles.get(name, "color"), settings).integer and name in ABOVE_ONE:
+            raise MatcError([diag("E901", f"the {name} map {display_path(path)}: its values are above 1, which "
+                                          f"an integer file clips; bake it to .exr, or .tif with --pixel-type "
+                                          f"float")])
 
 
 def refuse_gl(engine: str) -> None:
