@@ -599,3 +599,23 @@ def test_outputs_that_are_one_file_by_a_hard_link_are_refused_by_the_output_guar
     assert r.returncode == 2 and "E900" in err and "same file as" in err, err
     assert (lib / "pkg" / "bumpy_normal.png").read_bytes() == b"old"
     assert sorted(p.name for p in (lib / "pkg").iterdir()) == ["bumpy_normal.png"]
+
+
+def test_derived_maps_are_set_targets_and_glossy_packages_hold_them(tmp_path):
+    """metallic and orm name maps only a set makes (matc.run.maps.DEFINED_MAPS),
+    not output labels; a package of a material that reflects is made of the
+    physically based maps (matc-bake(1), PACKAGES)."""
+    lib = tmp_path / "lib"
+    (lib / "materials").mkdir(parents=True)
+    (lib / "materials" / "gloss.mat").write_text(
+        "material gloss { output color(front: mix(rgb(0.5, 0.5, 0.5) * light(), reflection(falloff: 0.2), 0.5)) }\n")
+    (lib / "matc.toml").write_text('[build]\nout = "out/{material}_{map}.{ext}"\n\n[[build.target]]\n'
+                                   'sources = ["materials/gloss.mat"]\nmaps = ["metallic", "orm"]\nsizes = ["4"]\n'
+                                   'formats = ["png"]\nsamples = 1\n\n[[build.target]]\n'
+                                   'sources = ["materials/gloss.mat"]\ngltf = "pkg/{material}.gltf"\n'
+                                   'out = "pkg/{material}_{map}.{ext}"\nsizes = ["4"]\nsamples = 1\n')
+    res = build(str(lib / "matc.toml"), jobs=1)
+    assert res.exit_status() == 0, [m.report for m in res.made]
+    assert sorted(p.name for p in (lib / "out").glob("*.png")) == ["gloss_metallic.png", "gloss_orm.png"]
+    assert sorted(p.name for p in (lib / "pkg").iterdir()) == [
+        "gloss.gltf", "gloss_base_color.png", "gloss_orm.png", "gloss_specular.png"]

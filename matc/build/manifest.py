@@ -59,9 +59,16 @@ AXES = ("sources", "materials", "maps", "sizes", "formats")
 CHOICES = {"precision": ("float32", "float64"), "format": ("half", "float"), "side": ("front", "back"),
            "alternative": ("a", "b"), "normal_convention": ("opengl", "directx"),
            "height_range": ("normalized", "absolute")}
-#: The maps only a texture set makes (matc.run.maps.DEFINED_MAPS but
-#: color, which a target bakes as its label, byte for byte as before).
-SET_MAPS = ("albedo", "normal", "height", "reflection")
+
+
+def set_maps() -> tuple:
+    """The maps only a texture set makes: matc.run.maps.DEFINED_MAPS but
+    color, which a target bakes as its label, byte for byte as before
+    (imported when a manifest names maps: the planner brings numpy)."""
+    from matc.run.maps import DEFINED_MAPS
+    return tuple(m for m in DEFINED_MAPS if m != "color")
+
+
 #: A target's package keys -> the file names each may have (matc bake --gltf, --mtlx).
 PACKAGES = {"gltf": (".gltf", ".glb"), "mtlx": (".mtlx",)}
 FIELDS = {"{stem}", "{material}", "{map}", "{size}", "{ext}", "{samples}", "{precision}", "{format}"}
@@ -396,9 +403,10 @@ def _targets_of(out: str, src: str, mat: str, size: tuple, fmt: str, opts: tuple
                        w, h, opts, out_span, wanted=tuple(dict.fromkeys(maps)), pattern=pattern,
                        packages=tuple((k, _filled(p, fields)) for k, p in packages.items()))]
     targets = []
+    only_sets = set_maps() if maps else ()
     for mp in maps:
         path = _filled(out, {**fields, "map": mp})
-        if mp in SET_MAPS:      # a map only a set makes: a set of one
+        if mp in only_sets:     # a map only a set makes: a set of one
             targets.append(Target(path, src, material, mp, w, h, opts, out_span, wanted=(mp,), pattern=path))
         else:
             targets.append(Target(path, src, material, mp, w, h, opts, out_span))
