@@ -41,6 +41,7 @@ import numpy as np
 
 from matc.backends.packages.needs import DEFAULT_IOR, IOR
 from matc.diagnostics import diag
+from matc.imageio.files import map_role
 from matc.ir.fragments import Blender, BlendType, Color
 from matc.ir.printer import describe
 from matc.semantics.table import meaning
@@ -49,7 +50,7 @@ from matc.semantics.table import meaning
 _SCALAR = ("metallic", "roughness", "transmission", "ior", "opacity")
 _RGB = ("base_color", "specular", "orm")
 _RGBA = ("hdrp_mask", "urp_metallic")
-DERIVED_MAPS = (*_RGB[:2], *_SCALAR, "orm", *_RGBA)
+DERIVED_MAPS = ("base_color", "specular", *_SCALAR, "orm", *_RGBA)
 #: The maps whose values go above 1 (an integer file would clip them).
 ABOVE_ONE = ("ior",)
 #: The maps that read the roughness and the ior, so warn where they blend lobes.
@@ -196,8 +197,7 @@ class LobeWeights:
 
     def planned(self, name: str):
         """The PlannedMap of derived map ``name``."""
-        from matc.run.maps import PlannedMap
-        from matc.imageio.files import map_role
+        from matc.run.maps import PlannedMap     # (maps.py plans with this module)
         return PlannedMap(name, "derived", self.inputs[0], map_role(name), channels_of(name),
                           inputs=tuple(self.inputs), derive=Derived(name, self.shapes, self.metadata(name)))
 
