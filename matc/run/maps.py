@@ -36,7 +36,7 @@ from matc.ir.printer import describe
 from matc.ir.context import BakeContext
 from matc.semantics.table import affine_in, meaning, read_links
 from matc.imageio.files import map_role
-from matc.run.pbr import DERIVED_MAPS, LobeWeights
+from matc.run.pbr import DERIVED_MAPS, LobeWeights, channels_of
 
 #: The maps matc defines beyond the material's own output labels.
 DEFINED_MAPS = ("color", "albedo", "normal", "height", "reflection", *DERIVED_MAPS)
@@ -252,7 +252,8 @@ def _derived_map(name: str, material: Material, side: str, build: _Builder, lobe
         lobes["weights"] = LobeWeights(build, color, build.variant(color, VARIANTS["albedo"], key="albedo"))
     weights = lobes["weights"]
     warnings.extend(w for w in weights.blended(material, name) if w not in warnings)
-    return weights.planned(name)
+    return PlannedMap(name, "derived", weights.inputs[0], map_role(name), channels_of(name),
+                      inputs=tuple(weights.inputs), derive=weights.derived(name))
 
 
 def plan_set(material: Material, names, side: str, context: BakeContext) -> SetPlan:

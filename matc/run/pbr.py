@@ -41,7 +41,6 @@ import numpy as np
 
 from matc.backends.packages.needs import DEFAULT_IOR, IOR
 from matc.diagnostics import diag
-from matc.imageio.files import map_role
 from matc.ir.fragments import Blender, BlendType, Color
 from matc.ir.printer import describe
 from matc.semantics.table import meaning
@@ -195,11 +194,9 @@ class LobeWeights:
             return self.build.add(Color(red=0.0, green=0.0, blue=0.0))
         return self.build.add(Blender(type=BlendType.SUBTRACT, data_a=on, data_b=self.off))
 
-    def planned(self, name: str):
-        """The PlannedMap of derived map ``name``."""
-        from matc.run.maps import PlannedMap     # (maps.py plans with this module)
-        return PlannedMap(name, "derived", self.inputs[0], map_role(name), channels_of(name),
-                          inputs=tuple(self.inputs), derive=Derived(name, self.shapes, self.metadata(name)))
+    def derived(self, name: str) -> Derived:
+        """How derived map ``name`` is made of ``self.inputs``."""
+        return Derived(name, self.shapes, self.metadata(name))
 
     def indices(self) -> list:
         """The transparencies' distinct refraction indices."""
