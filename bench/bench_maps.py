@@ -40,11 +40,15 @@ sys.path.insert(0, {root!r})
 import matc
 maps, size, samples, out = json.loads(sys.argv[1])
 settings = matc.BakeSettings(width=size, height=size, samples=samples, engine="numpy")
-t0 = time.perf_counter()
+def cpu():
+    u = resource.getrusage(resource.RUSAGE_SELF)
+    return u.ru_utime + u.ru_stime
+t0, c0 = time.perf_counter(), cpu()
 res = matc.bake_set(matc.Source({material!r}, "veined.mat"), out, maps=maps, settings=settings)
-seconds = time.perf_counter() - t0
+seconds, cpu_seconds = time.perf_counter() - t0, cpu() - c0
 assert res.ok, res.diagnostics
-print(json.dumps({{"seconds": seconds, "maxrss_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}}))
+print(json.dumps({{"seconds": seconds, "cpu_seconds": cpu_seconds,
+                  "maxrss_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}}))
 """
 
 

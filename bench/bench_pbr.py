@@ -9,7 +9,7 @@ albedo alone and once the set albedo, normal, height, roughness, metallic
 and orm (matc.bake_set: the lobe weights are fragments planned once and
 evaluated in the one walk with the other maps; matc.run.pbr), each in a
 child process of its own (bench_maps's), to PNG files and to memory, and
-prints the times and their ratios (target <= 2x).  To files the set also
+prints the wall and CPU times and their ratios (target <= 2x).  To files the set also
 encodes six PNGs instead of one (about 0.2 to 0.7 s a megapixel each on
 one core), which no sharing of the evaluation saves; to memory the ratio is
 the evaluation's.  --repeat takes the best of several runs of each.
@@ -42,9 +42,11 @@ MATERIAL = """material polished {
 FULL = ("albedo", "normal", "height", "roughness", "metallic", "orm")
 
 
-def best(maps, args, out, material) -> float:
-    return min(bench_maps.run(maps, args.size, args.samples, out, material=material)["seconds"]
-               for _ in range(args.repeat))
+def best(maps, args, out, material) -> tuple:
+    """(wall, CPU) seconds of the quickest of --repeat bakes."""
+    runs = [bench_maps.run(maps, args.size, args.samples, out, material=material) for _ in range(args.repeat)]
+    quickest = min(runs, key=lambda r: r["seconds"])
+    return quickest["seconds"], quickest["cpu_seconds"]
 
 
 def main(argv=None) -> int:
@@ -64,9 +66,10 @@ def main(argv=None) -> int:
             times[where] = (best(("albedo",), args, out, material), best(FULL, args, out, material))
     print(f"{args.size}x{args.size}, {args.samples} sample(s), numpy engine, "
           f"{args.material or 'the built-in stone'}")
+    print(f"  maps: {', '.join(FULL)}; wall (CPU) seconds; CPU says more on a loaded machine")
     for where, (albedo, full) in times.items():
-        print(f"  to {where:<7} albedo alone {albedo:7.2f} s   {', '.join(FULL)} {full:7.2f} s   "
-              f"ratio {full / albedo:.2f}x (target <= 2x)")
+        print(f"  to {where:<7} albedo alone {albedo[0]:7.2f} s ({albedo[1]:7.2f})   full set {full[0]:7.2f} s "
+              f"({full[1]:7.2f})   ratio {full[0] / albedo[0]:.2f}x ({full[1] / albedo[1]:.2f}x; target <= 2x)")
     return 0
 
 
