@@ -170,9 +170,14 @@ def test_presets_write_each_engines_maps_names_and_normals(tmp_path, name, files
     assert res.ok, res.diagnostics
     made = sorted(p.name for p in tmp_path.glob("T_*.png"))
     assert made == sorted(f"T_bumpy_{part}.png" for part in files)
+    colour = {"base_color", "BC", "BaseMap", "albedo"}
     for part, (channels, values) in files.items():
         spec, px = _read(tmp_path / f"T_bumpy_{part}.png")
         assert spec.nchannels == channels, part
+        # the importers' encodings: sRGB base colour, linear data; 8 bits but the height's 16
+        assert spec.get_string_attribute("oiio:ColorSpace") == (
+            "srgb_rec709_scene" if part in colour else "lin_rec709_scene"), part
+        assert spec.format == ("uint16" if channels == 1 else "uint8"), part
         if values is not None:
             assert np.allclose(px, values, atol=1 / 255), (part, px[0, 0])
     normal = next(m for m in res.sets[0].maps if m.map == "normal")
