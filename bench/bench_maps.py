@@ -52,11 +52,12 @@ print(json.dumps({{"seconds": seconds, "cpu_seconds": cpu_seconds,
 """
 
 
-def run(maps, size, samples, out, material: str = MATERIAL) -> dict:
-    """One bake of ``maps`` of ``material`` in a child process: its seconds and peak memory."""
+def run(maps, size, samples, out, material: str = MATERIAL, env=None) -> dict:
+    """One bake of ``maps`` of ``material`` in a child process (``env``: its environment): its
+    seconds, CPU seconds (its own: not those of band worker processes) and peak memory."""
     code = CHILD.format(root=str(ROOT), material=material)
     done = subprocess.run([sys.executable, "-c", code, json.dumps([list(maps), size, samples, out])],
-                          capture_output=True, text=True, check=True)
+                          capture_output=True, text=True, check=True, env=env)
     return json.loads(done.stdout)
 
 

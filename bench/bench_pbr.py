@@ -8,7 +8,8 @@ derived map varies; --material: a .mat file's first material) once its
 albedo alone and once the set albedo, normal, height, roughness, metallic
 and orm (matc.bake_set: the lobe weights are fragments planned once and
 evaluated in the one walk with the other maps; matc.run.pbr), each in a
-child process of its own (bench_maps's), to PNG files and to memory, and
+child process of its own (bench_maps's; band worker processes off, so that
+its CPU seconds are the bake's), to PNG files and to memory, and
 prints the wall and CPU times and their ratios (target <= 2x).  To files the set also
 encodes six PNGs instead of one (about 0.2 to 0.7 s a megapixel each on
 one core), which no sharing of the evaluation saves; to memory the ratio is
@@ -17,6 +18,7 @@ the evaluation's.  --repeat takes the best of several runs of each.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 from pathlib import Path
@@ -44,7 +46,10 @@ FULL = ("albedo", "normal", "height", "roughness", "metallic", "orm")
 
 def best(maps, args, out, material) -> tuple:
     """(wall, CPU) seconds of the quickest of --repeat bakes."""
-    runs = [bench_maps.run(maps, args.size, args.samples, out, material=material) for _ in range(args.repeat)]
+    # band workers off: every band in the child itself, so its CPU seconds are the whole bake's
+    env = {**os.environ, "MATC_BAKE_PROCESSES": "1"}
+    runs = [bench_maps.run(maps, args.size, args.samples, out, material=material, env=env)
+            for _ in range(args.repeat)]
     quickest = min(runs, key=lambda r: r["seconds"])
     return quickest["seconds"], quickest["cpu_seconds"]
 
