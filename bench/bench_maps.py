@@ -40,18 +40,24 @@ sys.path.insert(0, {root!r})
 import matc
 maps, size, samples, out = json.loads(sys.argv[1])
 settings = matc.BakeSettings(width=size, height=size, samples=samples, engine="numpy")
-t0 = time.perf_counter()
+def cpu():
+    u = resource.getrusage(resource.RUSAGE_SELF)
+    return u.ru_utime + u.ru_stime
+t0, c0 = time.perf_counter(), cpu()
 res = matc.bake_set(matc.Source({material!r}, "veined.mat"), out, maps=maps, settings=settings)
-seconds = time.perf_counter() - t0
+seconds, cpu_seconds = time.perf_counter() - t0, cpu() - c0
 assert res.ok, res.diagnostics
-print(json.dumps({{"seconds": seconds, "maxrss_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}}))
+print(json.dumps({{"seconds": seconds, "cpu_seconds": cpu_seconds,
+                  "maxrss_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}}))
 """
 
 
-def run(maps, size, samples, out) -> dict:
-    code = CHILD.format(root=str(ROOT), material=MATERIAL)
+def run(maps, size, samples, out, material: str = MATERIAL, env=None) -> dict:
+    """One bake of ``maps`` of ``material`` in a child process (``env``: its environment): its
+    seconds, CPU seconds (its own: not those of band worker processes) and peak memory."""
+    code = CHILD.format(root=str(ROOT), material=material)
     done = subprocess.run([sys.executable, "-c", code, json.dumps([list(maps), size, samples, out])],
-                          capture_output=True, text=True, check=True)
+                          capture_output=True, text=True, check=True, env=env)
     return json.loads(done.stdout)
 
 

@@ -118,12 +118,15 @@ def set_band(plan: SetPlan, settings: BakeSettings, options: MapOptions, rows: t
         pts, shape = corner_points(settings, rows, ctx)
         h = height_of(evaluate_tiled(plan.material, [plan.slope_root], settings, ctx, pts)[0]).reshape(shape)
         slopes = normal_from_corners(h, settings, options)
-    out = {}
+    out: dict = {}
+    shared: dict = {}       # what the band's derived maps have in common (matc.run.pbr)
     for m in plan.maps:
         if m.kind == "normal":
             out[m.name] = slopes
         elif m.kind == "height":
             out[m.name] = height_of(got[m.root])[..., None]
+        elif m.kind == "derived":
+            out[m.name] = m.derive.pixels([got[r] for r in m.inputs], shared)
         else:
             out[m.name] = got[m.root]
     return out
@@ -250,6 +253,22 @@ class _Sink:
     whole: Optional[np.ndarray] = None      # the map held until the end (baked to arrays)
     spool: Optional[HeightSpool] = None     # a height map's bands, until its range is known
     range: Optional[tuple] = None           # a height map's (min, max), once known
+    first: Optional[np.ndarray] = None      # the first pixel, while every pixel so far equals it
+    varies: bool = False                    # a pixel differs from the first (checked no further)
+
+    def span(self, px: np.ndarray) -> None:
+        flat = px.reshape(-1, px.shape[-1])
+        if self.varies or not flat.size:
+            return
+        if self.first is None:
+            self.first = flat[0].copy()
+        self.varies = not np.array_equal(flat, np.broadcast_to(self.first, flat.shape))
+
+    def constant(self) -> Optional[tuple]:
+        """Every pixel's value where all are equal (and finite), else None."""
+        if self.varies or self.first is None or not np.all(np.isfinite(self.first)):
+            return None
+        return tuple(float(str(v)) for v in self.first)     # a float32's shortest decimal: 0.04, not 0.03999...
 
 
 def _sinks(plan: SetPlan, settings: BakeSettings, options: MapOptions, to_arrays: bool,
@@ -265,6 +284,8 @@ def _sinks(plan: SetPlan, settings: BakeSettings, options: MapOptions, to_arrays
             meta["matc:tileable"] = "true" if plan.tiles else "false"
         if m.kind == "normal":
             meta.update(normal_metadata(options))
+        if m.derive is not None:
+            meta.update(m.derive.metadata)
         sinks[m.name] = _Sink(m.role, m.channels, m.kind == "height", meta)
         if to_arrays:
             sinks[m.name].whole = np.empty((settings.height, settings.width, len(m.channels)), dtype=settings.dtype)
@@ -289,6 +310,7 @@ def _stream(plan: SetPlan, settings: BakeSettings, options: MapOptions, sinks: d
     """Every band of the set into its sinks (and the seam meters)."""
     for y0, y1, band in set_bands(plan, settings, options):
         for name, sink in sinks.items():
+            sink.span(band[name])
             if sink.whole is not None:
                 sink.whole[y0:y1] = band[name]
             elif sink.spool is not None:
@@ -333,7 +355,8 @@ def _written(plan: SetPlan, sinks: dict, paths: dict, meters: dict, settings: Ba
     return TextureSet(material_name, tuple(
         WrittenMap(material_name, m.name, paths[m.name], m.role, settings.width, settings.height, m.channels,
                    {k: v for k, v in sinks[m.name].meta.items() if k.startswith("matc:") and k not in kept},
-                   meters[m.name].seam() if m.name in meters else None)
+                   meters[m.name].seam() if m.name in meters else None,
+                   None if m.kind == "height" else sinks[m.name].constant())
         for m in plan.maps))
 
 
@@ -380,9 +403,15 @@ def _heights(plan: SetPlan) -> list:
 
 def check_paths(paths: dict, roles: dict, settings: BakeSettings) -> None:
     """E901 for a map whose file's extension matc does not write, or whose
-    pixel options make no sense for it (``roles``: map -> role)."""
+    pixel options make no sense for it (``roles``: map -> role), or that
+    would clip its values (an ior map in an integer file)."""
+    from matc.display import display_path
+    from matc.run.pbr import ABOVE_ONE
     for (_, name), path in paths.items():
-        map_encoding(path, roles.get(name, "color"), settings)
+        if map_encoding(path, roles.get(name, "color"), settings).integer and name in ABOVE_ONE:
+            raise MatcError([diag("E901", f"the {name} map {display_path(path)}: its values are above 1, which "
+                                          f"an integer file clips; bake it to .exr, or .tif with --pixel-type "
+                                          f"float")])
 
 
 def refuse_gl(engine: str) -> None:

@@ -10,14 +10,15 @@ baked at plane point (u, v) is the one glTF reads there.  TANGENT is +X (+U)
 with w = +1, so the bitangent N x T is +Y (+V), the "up" of an OpenGL
 normal map, which is what glTF's normalTexture is.
 
-Material: baseColorTexture is the albedo map (sRGB); normalTexture the
-normal map (linear, +Y), where the set has one.  Verse's fragments define a
-diffuse surface (light's normal fall-off and the perfect mirror of
-reflection have no roughness or metalness to bake), so the material is a
-dielectric (metallicFactor 0) of roughnessFactor 1 with no
-metallicRoughnessTexture; no fragment defines occlusion or emission, and a
-baked "reflection" map is the environment's mirror image, which no glTF
-slot holds.  glTF has no displacement: a height map is not part of it.
+Material: baseColorTexture is the base_color map where the set has one
+(the colour reflects or transmits), else the albedo (sRGB); normalTexture
+the normal map (linear, +Y), where the set has one.  Metalness and
+roughness are the orm map's B and G (matc.run.pbr derives them from the
+fragments' lobe weights), transmission, ior and the specular colour
+extensions (:func:`surface`); a map of one value is a factor.  A set
+without them is a dielectric (metallicFactor 0) of roughnessFactor 1; no
+fragment defines occlusion or emission, and a baked "reflection" map is
+the environment's mirror image, which no glTF slot holds.  glTF has no displacement: a height map is not part of it.
 Samplers repeat where the set is tileable and clamp to the edge otherwise
 (a repeating sampler would blend an untileable texture's opposite edges at
 the quad's border).
@@ -43,7 +44,8 @@ import numpy as np
 from matc.version import __version__
 from matc.diagnostics import MatcError, diag
 from matc.display import display_path
-from matc.backends.packages.needs import KTX2_SUFFIX, set_problems, tileable, uri_reference
+from matc.backends.packages.needs import (DEFAULT_IOR, IOR, KTX2_SUFFIX, base_colour, constant, set_problems,
+                                          tileable, uri_reference)
 
 # glTF's enumerations (the specification's values).
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
@@ -132,21 +134,53 @@ def _document(texture_set, image_of) -> tuple[dict, _Buffer]:
         return {"index": len(textures) - 1}
 
     name = texture_set.material
-    material = {"name": name, "pbrMetallicRoughness": {"baseColorTexture": texture(texture_set.get("albedo")),
-                                                        "metallicFactor": 0.0, "roughnessFactor": 1.0}}
+    material, used = surface(texture_set, texture)
     if normal is not None:
         material["normalTexture"] = texture(normal)
     wrap = REPEAT if tileable(texture_set) else CLAMP_TO_EDGE
+    basisu = any(BASISU in t.get("extensions", {}) for t in textures)
+    used = sorted({*used, *([BASISU] if basisu else [])})
     doc = {
         "asset": {"version": "2.0", "generator": f"matc {__version__}"},
+        **({"extensionsUsed": used} if used else {}),
+        **({"extensionsRequired": [BASISU]} if basisu else {}),
         "scene": 0, "scenes": [{"name": name, "nodes": [0]}], "nodes": [{"name": name, "mesh": 0}],
         "meshes": [{"name": name, "primitives": [primitive]}], "materials": [material],
         "textures": textures, "images": images,
         "samplers": [{"magFilter": LINEAR, "minFilter": LINEAR_MIPMAP_LINEAR, "wrapS": wrap, "wrapT": wrap}],
     }
-    if any(BASISU in t.get("extensions", {}) for t in textures):
-        doc = {"extensionsUsed": [BASISU], "extensionsRequired": [BASISU], **doc}
     return doc, buf
+
+
+def surface(texture_set, texture) -> tuple[dict, list]:
+    """The material's metallic-roughness surface and the extensions it uses:
+    a map whose pixels are all one value is a factor, any other a texture
+    (``texture(map)`` makes one).  The ORM map's G and B are glTF's
+    roughness and metalness; KHR_materials_transmission takes the
+    transmission map (R), KHR_materials_ior the index it records,
+    KHR_materials_specular the specular colour where it is not white."""
+    orm, t, spec = (texture_set.get(n) for n in ("orm", "transmission", "specular"))
+    pbr = {"baseColorTexture": texture(base_colour(texture_set))}
+    held = constant(orm, (1.0, 1.0, 0.0))
+    if held is not None:
+        pbr.update(metallicFactor=held[2], roughnessFactor=held[1])
+    else:
+        pbr.update(metallicRoughnessTexture=texture(orm), metallicFactor=1.0, roughnessFactor=1.0)
+    material: dict = {"name": texture_set.material, "pbrMetallicRoughness": pbr}
+    extensions: dict = {}
+    if t is not None and constant(t) != (0.0,):
+        extensions["KHR_materials_transmission"] = (
+            {"transmissionFactor": t.constant[0]} if t.constant is not None else
+            {"transmissionFactor": 1.0, "transmissionTexture": texture(t)})
+        if IOR in t.metadata and float(t.metadata[IOR]) != DEFAULT_IOR:
+            extensions["KHR_materials_ior"] = {"ior": float(t.metadata[IOR])}
+    if spec is not None and constant(spec) != (1.0, 1.0, 1.0):
+        extensions["KHR_materials_specular"] = (
+            {"specularColorFactor": list(spec.constant)} if spec.constant is not None else
+            {"specularColorTexture": texture(spec)})
+    if extensions:
+        material["extensions"] = extensions
+    return material, sorted(extensions)
 
 
 def _finish(doc: dict, buf: _Buffer, buffer: dict) -> dict:
