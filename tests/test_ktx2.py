@@ -178,9 +178,10 @@ def _basisu_package(tmp_path, suffix):
 def test_gltf_textures_reach_ktx2_images_through_khr_texture_basisu(tmp_path):
     doc = json.loads(_basisu_package(tmp_path, ".gltf").read_text())
     assert doc["extensionsUsed"] == doc["extensionsRequired"] == ["KHR_texture_basisu"]
-    assert [i["mimeType"] for i in doc["images"]] == ["image/ktx2"] * 2
-    assert [i["uri"] for i in doc["images"]] == ["marble_albedo.ktx2", "marble_normal.ktx2"]
-    assert [t["extensions"]["KHR_texture_basisu"]["source"] for t in doc["textures"]] == [0, 1]
+    # marble's polish reflects: its package takes the base colour and the ORM map (matc.run.pbr).
+    assert [i["mimeType"] for i in doc["images"]] == ["image/ktx2"] * 3
+    assert [i["uri"] for i in doc["images"]] == ["marble_base_color.ktx2", "marble_orm.ktx2", "marble_normal.ktx2"]
+    assert [t["extensions"]["KHR_texture_basisu"]["source"] for t in doc["textures"]] == [0, 1, 2]
     assert all("source" not in t for t in doc["textures"])     # no core fallback: the extension is required
 
 
@@ -189,7 +190,7 @@ def test_gltf_textures_reach_ktx2_images_through_khr_texture_basisu(tmp_path):
 #: since 2022; its maintainer's "upcoming release" never came): the extension is unknown to it (info), the
 #: images' mimeType is not PNG or JPEG and their bytes are no format it reads (warnings), and the
 #: images look unused, as it does not follow the extension's source (infos).  Exactly these, for
-#: the two images; everything else of the asset it checks as usual, with no finding.
+#: each image; everything else of the asset it checks as usual, with no finding.
 def unsupported_basisu(images: int) -> list:
     said = [("UNSUPPORTED_EXTENSION", 2, "/extensionsUsed/0")]
     for i in range(images):
@@ -206,7 +207,7 @@ def test_khronos_validator_finds_no_error_and_only_its_missing_basisu_support(tm
     from test_packages import _validator_report
     issues = _validator_report(_basisu_package(tmp_path, suffix))["issues"]
     assert issues["numErrors"] == 0, issues["messages"]
-    assert sorted((m["code"], m["severity"], m["pointer"]) for m in issues["messages"]) == unsupported_basisu(2)
+    assert sorted((m["code"], m["severity"], m["pointer"]) for m in issues["messages"]) == unsupported_basisu(3)
 
 
 @pytest.mark.ktx
