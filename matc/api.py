@@ -124,9 +124,12 @@ def compile(sources, *, target: str = "bytes", optimise: bool = True, emit_ir: b
             node_id: int = 0, create_node: bool = False, real64_order: str = "reference",
             glsl_version: str = "450", glsl_form: str = "functions", glsl_output: str = "color",
             glsl_side: str = "front", interface: bool = False, warnings_as_errors: bool = False,
-            approx_error: Optional[float] = None) -> Compiled:
+            approx_error: Optional[float] = None, stage: Optional[str] = None,
+            hlsl_model: str = "5.0") -> Compiled:
     """Read, check and optimise ``sources`` (``optimise=False``: -O0, check only)
-    and emit ``target``: "bytes" (Verse protocol), "json" or "glsl".  The
+    and emit ``target``: "bytes" (Verse protocol), "json", or a shader: "glsl",
+    "glsl-vulkan", "spirv", "hlsl", "msl" (matc.backends.shaders; ``stage``:
+    function, fragment or compute).  The
     diagnostics include lint's warnings; ``warnings_as_errors`` (-W error) makes
     them errors, so that nothing is emitted while there are any.
     ``scene`` (a scene file or matc.readers.scene.Scene) prunes each material to what it renders; for GLSL
@@ -145,9 +148,11 @@ def compile(sources, *, target: str = "bytes", optimise: bool = True, emit_ir: b
         got.stage = "check"
         return got
     try:
-        if target == "glsl":
-            got.output, got.interface = _glsl(res.program, glsl_version, glsl_form, glsl_output, glsl_side,
-                                              materials, scene, interface)
+        if target in _SHADER_TARGETS:
+            got.output, got.interface = _shader(res.program, target, dict(
+                version=glsl_version, output=glsl_output, side=glsl_side,
+                material=materials[0] if materials else None, stage=stage, glsl_form=glsl_form,
+                hlsl_model=hlsl_model), scene, interface)
         else:
             got.output = emit(res.program, target, node_id=node_id, create_node=create_node,
                               real64_order=real64_order)
@@ -157,8 +162,12 @@ def compile(sources, *, target: str = "bytes", optimise: bool = True, emit_ir: b
     return got
 
 
-def _glsl(program, version, form, output, side, materials, scene, interface):
-    from matc.backends.glsl import emit_glsl, interface_json
+_SHADER_TARGETS = ("glsl", "glsl-vulkan", "spirv", "hlsl", "msl")
+
+
+def _shader(program, target, options, scene, interface):
+    from matc.backends.glsl import interface_json
+    from matc.backends.shaders import emit_shader
     # the scene's lights, environment, layers and choices become the uniforms'
     # initial values and the compute form's bake plane
     context = None
@@ -167,10 +176,8 @@ def _glsl(program, version, form, output, side, materials, scene, interface):
         context = load_scene(scene).context()
     elif scene is not None:         # a matc.readers.scene.Scene
         context = scene.context()
-    res = emit_glsl(program, version=version, form=form, output=output, side=side,
-                    material=materials[0] if materials else None, context=context, source_name=program.source)
-    # backslashreplace: a file name that was not UTF-8
-    return res.source.encode("utf-8", "backslashreplace"), interface_json(res) if interface else None
+    res = emit_shader(program, target, context=context, source_name=program.source, **options)
+    return res.output, interface_json(res) if interface else None
 
 
 @dataclass

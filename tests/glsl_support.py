@@ -24,6 +24,14 @@ def functions_harness(source: str, version: str, function_names) -> str:
             f"    harness_color = vec4({calls}, 1.0);\n}}\n")
 
 
+def function_harness(source: str, version: str, function: dict) -> str:
+    """A minimal fragment shader around the ``function`` form (its interface
+    entry ``function``), calling the wrapper with zero arguments."""
+    args = ", ".join(f"{p['type']}(0.0)" for p in function["parameters"])
+    return (f"#version {version} core\n{source}\nout vec4 harness_color;\n"
+            f"void main()\n{{\n    harness_color = vec4({function['name']}({args}), 1.0);\n}}\n")
+
+
 def glslang(source: str, stage: str) -> tuple[int, str]:
     """(exit status, messages) of glslangValidator on ``source`` as ``stage``
     (frag/comp), OpenGL GLSL semantics (the code is shipped as GLSL source

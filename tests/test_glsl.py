@@ -15,7 +15,7 @@ import pytest
 from cli_support import matc
 from hypothesis import given, settings, strategies as st
 
-from glsl_support import STAGE, assert_glslang_ok, functions_harness
+from glsl_support import STAGE, assert_glslang_ok, function_harness, functions_harness
 from matc.backends.glsl import (FORMS, VERSIONS, emit_glsl, float32_bits, float_literal,
                                 function_name, mangle, to_float32)
 from matc.diagnostics import MatcError
@@ -254,6 +254,8 @@ def _check(program, version, form, **kw):
     if form == "functions":
         src = functions_harness(res.source, version, [f["name"] for f in res.interface["functions"]])
         assert_glslang_ok(src, "frag")
+    elif form == "function":
+        assert_glslang_ok(function_harness(res.source, version, res.interface["function"]), "frag")
     else:
         assert res.source.startswith(f"#version {version} core\n")
         assert_glslang_ok(res.source, STAGE[form])

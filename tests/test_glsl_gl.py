@@ -21,7 +21,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 import cli_support
-from glsl_support import STAGE, assert_glslang_all_ok, functions_harness, require_gl
+from glsl_support import STAGE, assert_glslang_all_ok, function_harness, functions_harness, require_gl
 from matc.backends.glsl import FORMS, VERSIONS, emit_glsl
 from matc.compiler import compile_paths
 from matc.ir.context import BakeContext, Environment, LightSource
@@ -74,9 +74,12 @@ def _validate(program: Program, version: str):
         for form in _forms(version):
             if form == "functions" or (form == "fragment" and f["side"] == "back"):
                 continue        # the fragment form draws both sides of the output
-            src = emit_glsl(program, version=version, form=form, material=f["material"],
-                            output=f["output"], side=f["side"], context=ctx).source
-            by_stage[STAGE[form]].append(src)
+            res = emit_glsl(program, version=version, form=form, material=f["material"],
+                            output=f["output"], side=f["side"], context=ctx)
+            if form == "function":
+                by_stage["frag"].append(function_harness(res.source, version, res.interface["function"]))
+            else:
+                by_stage[STAGE[form]].append(res.source)
     for stage, sources in by_stage.items():
         assert_glslang_all_ok(sources, stage)
 

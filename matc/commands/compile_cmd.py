@@ -1,4 +1,4 @@
-"""matc compile: materials -> Verse protocol bytes or JSON."""
+"""matc compile: materials -> Verse protocol bytes, JSON or a shader."""
 from __future__ import annotations
 
 import click
@@ -9,12 +9,16 @@ from matc.commands.common import guard_outputs, show, write_file, write_output
 from matc.commands.options import INPUT_KINDS, approx_error_option, Renamed, RenamedOptions, color_option, input_kind
 
 TARGETS = ["bytes", "json"]
+#: the shader targets (matc.backends.shaders.TARGETS; named here so that --help needs no import of it)
+SHADER_TARGETS = ["glsl", "glsl-vulkan", "spirv", "hlsl", "msl"]
+#: the targets whose output is binary (refused on a terminal without -o)
+BINARY_TARGETS = ("bytes", "spirv")
 
 
 def _targets():
-    # The GLSL back-end registers itself when it is there.
+    # The shader back-ends register themselves when they are there.
     import importlib.util
-    return TARGETS + (["glsl"] if importlib.util.find_spec("matc.backends.glsl") else [])
+    return TARGETS + (SHADER_TARGETS if importlib.util.find_spec("matc.backends.glsl") else [])
 
 
 @click.command("compile", cls=RenamedOptions, renamed=(Renamed("--glsl-output", "--glsl-label"),))
@@ -42,6 +46,11 @@ def _targets():
               default="functions", show_default=True,
               help="glsl: functions to paste into a shader, or a complete fragment shader, compute "
                    "shader baking an image, or compute shader over a buffer of points (see matc-glsl(7)).")
+@click.option("--stage", type=click.Choice(["function", "fragment", "compute"]),
+              help="Shader targets: one function of plain arguments to paste (default of hlsl and msl), "
+                   "a complete fragment shader (default of spirv) or a compute shader baking an image.")
+@click.option("--hlsl-model", type=click.Choice(["5.0", "6.0"]), default="5.0", show_default=True,
+              help="hlsl: the shader model the code targets.")
 @click.option("--glsl-label", "glsl_output", default="color", show_default=True,
               help="glsl: the output label a complete shader computes.")
 @click.option("--glsl-side", type=click.Choice(["front", "back"]), default="front", show_default=True,
@@ -63,7 +72,8 @@ def _targets():
 @color_option
 def command(files, target, out, opt, emit_what, node_id, create_node, real64_order, materials,
             input_format, color, glsl_version="450", glsl_form="functions", glsl_output="color",
-            glsl_side="front", interface_out=None, scene=None, warnings="show", quiet=False, approx_error=None):
+            glsl_side="front", interface_out=None, scene=None, warnings="show", quiet=False, approx_error=None,
+            stage=None, hlsl_model="5.0"):
     """Compile material FILEs ("-" reads standard input).
 
     Diagnostics go to standard error: errors, and the warnings matc lint
@@ -77,12 +87,12 @@ def command(files, target, out, opt, emit_what, node_id, create_node, real64_ord
                       create_node=create_node, real64_order=real64_order, glsl_version=glsl_version,
                       glsl_form=glsl_form, glsl_output=glsl_output, glsl_side=glsl_side,
                       interface=interface_out is not None, warnings_as_errors=warnings == "error",
-                      approx_error=approx_error)
+                      approx_error=approx_error, stage=stage, hlsl_model=hlsl_model)
     show(res.diagnostics, color, Severity.ERROR if quiet else Severity.NOTE)
     if res.stage == "check" and emit_what != "ir":
         n = sum(1 for d in res.diagnostics if d.level >= Severity.ERROR)
         click.echo(f"matc: {n} error{'s' if n != 1 else ''}; nothing written", err=True)
-    elif res.stage == "emit" and target != "glsl":
+    elif res.stage == "emit" and target not in SHADER_TARGETS:
         click.echo("matc: nothing written", err=True)
     if res.output is not None:
         try:
@@ -91,5 +101,5 @@ def command(files, target, out, opt, emit_what, node_id, create_node, real64_ord
         except MatcError as e:     # --interface-out that cannot be written
             show(list(e.diagnostics), color)
             raise SystemExit(exit_status(e.diagnostics))
-        write_output(out, res.output, binary=(target == "bytes" and emit_what != "ir"))
+        write_output(out, res.output, binary=(target in BINARY_TARGETS and emit_what != "ir"))
     raise SystemExit(res.exit_status())

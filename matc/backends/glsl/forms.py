@@ -1,17 +1,21 @@
-"""The four shader forms' scaffolding: ``functions`` (every output side, to
-paste into an engine's shader), ``fragment`` (a complete fragment shader),
+"""The shader forms' scaffolding: ``functions`` (every output side, to
+paste into an engine's shader), ``function`` (one side behind one function of
+plain arguments, function_form), ``fragment`` (a complete fragment shader),
 ``compute`` (a complete compute shader baking one output side into an image)
 and ``points`` (a compute shader over a buffer of surfaces); the documented
 interface (``MatcSurface`` and the scene uniforms), also as JSON, and its
-schema.  See matc-glsl(7)."""
+schema; each in the OpenGL dialect or the Vulkan one (vulkan).  See
+matc-glsl(7)."""
 from __future__ import annotations
 
 import json
 from typing import NamedTuple, Optional
 
+from matc.backends.glsl import vulkan
 from matc.backends.glsl.emit import side_functions, sides
+from matc.backends.glsl.function_form import layer_expr, wrapper, wrapper_name
 from matc.backends.glsl.library import helpers
-from matc.backends.glsl.literals import const_value, vec3_literal
+from matc.backends.glsl.literals import const_value
 from matc.backends.glsl.names import comment_text, function_name, layer_field
 from matc.backends.glsl.scene import Needs, usage_error
 from matc.diagnostics import MatcError, diag
@@ -19,7 +23,8 @@ from matc.ir.context import bake_directions
 from matc.ir.fragments import Program
 
 VERSIONS = ("330", "450")
-FORMS = ("functions", "fragment", "compute", "points")
+FORMS = ("functions", "function", "fragment", "compute", "points")
+DIALECTS = ("opengl", "vulkan")
 INTERFACE_VERSION = 1
 #: compute shaders need GLSL 4.30 (glslang refuses them before 4.20 even with extensions)
 COMPUTE_MIN_VERSION = 430
@@ -90,13 +95,15 @@ def _chosen_sides(program: Program, form: str, material, output, side) -> tuple[
 def emit_glsl(program: Program, *, version: str = "450", form: str = "functions",
               material: Optional[str] = None, output: str = "color", side: str = "front",
               alternative: Optional[str] = None, source_name: Optional[str] = None,
-              context=None) -> GlslResult:
+              context=None, dialect: str = "opengl") -> GlslResult:
     """GLSL for ``program``.  ``form``: ``functions`` (every output side of every
     material), ``fragment`` (a complete fragment shader drawing ``material``'s
     ``output``, front and back faces chosen by gl_FrontFacing), ``compute`` (a
     complete compute shader baking ``material``'s ``output``/``side`` into an
     rgba32f image) or ``points`` (a compute shader over a buffer of surfaces);
-    the last two need GLSL 4.30.  ``material`` defaults to the first that has
+    the last two need GLSL 4.30; ``function``: ``material``'s ``output``/``side``
+    behind ``matc_<material>(uv, position, normal, eye, view, ...)``.
+    ``dialect`` "vulkan": GLSL 4.50 for Vulkan (module vulkan).  ``material`` defaults to the first that has
     the output.  ``context`` (a matc.ir.context.BakeContext, default the default
     one) gives the uniforms' initial values, the compute form's layer sources
     and which path each alternative takes; ``alternative`` ("a" or "b")
@@ -105,6 +112,10 @@ def emit_glsl(program: Program, *, version: str = "450", form: str = "functions"
     lacks."""
     if version not in VERSIONS:
         raise usage_error(f"GLSL version {version} is not supported (use one of {', '.join(VERSIONS)})")
+    if dialect not in DIALECTS:
+        raise usage_error(f"GLSL dialect {dialect!r} is not one of {', '.join(DIALECTS)}")
+    if dialect == "vulkan" and version != "450":
+        raise usage_error(f"GLSL for Vulkan is GLSL 450 (--glsl-version {version} is OpenGL's)")
     if form not in FORMS:
         raise usage_error(f"GLSL form {form!r} is not one of {', '.join(FORMS)}")
     if form in ("compute", "points") and int(version) < COMPUTE_MIN_VERSION:
@@ -127,7 +138,7 @@ def emit_glsl(program: Program, *, version: str = "450", form: str = "functions"
         # several of one name, and a complete shader draws one.
         program = Program(tuple(m for m in program.materials if m.name == target)[:1], program.source)
     functions, needs = side_functions(program, context, keep)
-    return _assemble(version, form, functions, needs, output, side, source_name, context)
+    return _assemble(version, form, functions, needs, (output, side, dialect), source_name, context)
 
 
 # --------------------------------------------------------------------------- assembly
@@ -172,7 +183,7 @@ def _fragment_main(version, members, functions, output):
     return src, info
 
 
-def _points_main(members, functions):
+def _points_main(members, functions, vk: bool):
     """Compute shader over a buffer of surfaces: the evaluator's contract (values
     at given points), used by matc.engines.gl_compute and usable by any engine."""
     floats = [(n, 3 if t == "vec3" else 1) for n, t, _ in members]
@@ -186,11 +197,14 @@ def _points_main(members, functions):
             reads.append(f"    s.{n} = matc_points[b + {off}];")
         off += k
     (sf, _), = functions
+    count, pushed = "uniform uint matc_count;\n", None
+    if vk:
+        count, pushed = vulkan.push_constants("MatcCount", [("matc_count", "uint")])
+    buffers = [vulkan.buffer_binding(k) if vk else f"layout(std430, binding = {k})" for k in (0, 1)]
     src = f"""layout(local_size_x = 64) in;
-layout(std430, binding = 0) readonly buffer MatcPoints {{ float matc_points[]; }};
-layout(std430, binding = 1) writeonly buffer MatcValues {{ float matc_values[]; }};
-uniform uint matc_count;
-
+{buffers[0]} readonly buffer MatcPoints {{ float matc_points[]; }};
+{buffers[1]} writeonly buffer MatcValues {{ float matc_values[]; }};
+{count}
 void main()
 {{
     uint i = gl_GlobalInvocationID.x;
@@ -209,18 +223,12 @@ void main()
                                                   "layout": [{"member": n, "floats": k} for n, k in floats]},
             "values": {"binding": 1, "floats_per_point": 3}, "count_uniform": "matc_count",
             "function": sf.name}
+    if vk:
+        info["push_constants"] = pushed
     return src, info
 
 
-def _layer_expr(source, layer: str) -> str:
-    """GLSL for a bake-context layer source (context.POINT_LAYERS or constants)."""
-    if isinstance(source, tuple):
-        return vec3_literal(source * 3 if len(source) == 1 else source)
-    return {"u": "vec3(u)", "v": "vec3(v)", "x": "vec3(s.position.x)", "y": "vec3(s.position.y)",
-            "z": "vec3(s.position.z)", "position": "s.position", "normal": "s.normal"}[source]
-
-
-def _compute_main(members, functions, needs, context, side):
+def _compute_main(members, functions, needs, context, side, vk: bool):
     """Compute shader baking one side into an image over the bake plane of
     evaluate.plane_points (pixel (x, y) of W x H: u = (x + 0.5)/W, v = 1 - (y +
     0.5)/H, position (u, v, 0)), one sample per pixel; layers come from the
@@ -233,13 +241,17 @@ def _compute_main(members, functions, needs, context, side):
             raise MatcError([diag("E700", f"the material reads geometry layer '{layer}', which the bake "
                                           f"context lacks; give it a source in a scene file (--scene), "
                                           f"e.g. \"layers\": {{\"{layer}\": \"u\"}}")])
-        sets.append(f"    s.{layer_field(layer)} = {_layer_expr(src, layer)};")
+        sets.append(f"    s.{layer_field(layer)} = {layer_expr(src, 'u', 'v', 's.position', 's.normal')};")
     normal, eye, view = bake_directions(context, side)
     lx, ly = LOCAL_SIZE
     uniforms = [("matc_bake_normal", normal), ("matc_bake_eye", eye), ("matc_bake_view", view)]
     decls = "".join(f"uniform vec3 {n} = {const_value('vec3', v)};\n" for n, v in uniforms)
+    pushed = None
+    if vk:      # no initialisers in Vulkan: the values are the interface's
+        decls, pushed = vulkan.push_constants("MatcBake", [(n, "vec3") for n, _ in uniforms])
+    image = vulkan.image_binding() if vk else "layout(rgba32f, binding = 0)"
     src = f"""layout(local_size_x = {lx}, local_size_y = {ly}) in;
-layout(rgba32f, binding = 0) uniform writeonly image2D {_IMAGE};
+{image} uniform writeonly image2D {_IMAGE};
 {decls}
 // The bake plane of evaluate.plane_points; row 0 of the image is the top (v near 1).
 MatcSurface matc_bake_surface(ivec2 p, ivec2 size)
@@ -268,32 +280,36 @@ void main()
                                                   "row0": "top"},
             "uniforms": [{"name": n, "type": "vec3", "value": list(v)} for n, v in uniforms],
             "side": side, "function": sf.name}
+    if vk:
+        info["push_constants"] = pushed
     return src, info
 
 
-def _assemble(version, form, functions, needs, output, side, source_name, context) -> GlslResult:
+def _header(version, form, dialect, source_name) -> list[str]:
     from matc.version import __version__
-    members = _surface_members(needs)
     parts = []
-    complete = form != "functions"
-    if complete:
+    if form not in ("functions", "function"):
         parts.append(f"#version {version} core\n")
     # Only the base name, as printable ASCII: the header does not depend on where
     # the input lies, and no file name can break the comment or the shader.
     base = comment_text(source_name.replace("\\", "/").rsplit("/", 1)[-1]) if source_name else ""
     src_note = f" from {base}" if base else ""
-    parts.append(f"// Generated by matc {__version__}{src_note}: GLSL {version} core, form {form}.\n"
-                 "// Interface: matc-glsl(7); as JSON: matc compile --target glsl --interface-out.\n")
+    target = "glsl-vulkan" if dialect == "vulkan" else "glsl"
+    flavour = ", Vulkan" if dialect == "vulkan" else ""
+    parts.append(f"// Generated by matc {__version__}{src_note}: GLSL {version} core{flavour}, form {form}.\n"
+                 f"// Interface: matc-glsl(7); as JSON: matc compile --target {target} --interface-out.\n")
     parts.append(_precise_define(version))
-    parts.append(_struct(members))
-    if needs.uniforms:
-        parts.append("".join(u["declaration"] + "\n" for u in needs.uniforms.values()))
-    for name, helper in helpers().items():     # fixed order: deterministic output
-        if name in needs.helpers:
-            parts.append(helper.code)
-    for sf, code in functions:
-        parts.append(code)
-    interface = {
+    return parts
+
+
+def _uniforms(needs, dialect) -> tuple[str, Optional[dict]]:
+    if dialect == "vulkan":
+        return vulkan.scene_declarations(needs.uniforms)
+    return "".join(u["declaration"] + "\n" for u in needs.uniforms.values()), None
+
+
+def _interface(version, form, members, needs, functions, context) -> dict:
+    return {
         "matc_glsl_interface": INTERFACE_VERSION,
         "glsl_version": f"{version} core",
         "form": form,
@@ -306,19 +322,42 @@ def _assemble(version, form, functions, needs, output, side, source_name, contex
         "functions": [{"material": sf.material, "output": sf.label, "side": sf.side, "name": sf.name,
                        "returns": "vec3", "same_as": sf.same_as} for sf, _ in functions],
     }
+
+
+def _assemble(version, form, functions, needs, request, source_name, context) -> GlslResult:
+    output, side, dialect = request
+    vk = dialect == "vulkan"
+    members = _surface_members(needs)
+    parts = _header(version, form, dialect, source_name)
+    parts.append(_struct(members))
+    uniforms, vk_info = _uniforms(needs, dialect)
+    if uniforms:
+        parts.append(uniforms)
+    for name, helper in helpers().items():     # fixed order: deterministic output
+        if name in needs.helpers:
+            parts.append(helper.code)
+    for sf, code in functions:
+        parts.append(code)
+    interface = _interface(version, form, members, needs, functions, context)
+    if vk_info is not None:
+        interface["vulkan"] = vk_info
+    chosen = [(sf, c) for sf, c in functions if sf.side == side]
     if form == "fragment":
         src, info = _fragment_main(version, members, functions, output)
-        parts.append(src)
-        interface["fragment"] = info
     elif form == "points":
-        src, info = _points_main(members, [(sf, c) for sf, c in functions if sf.side == side])
-        parts.append(src)
-        interface["points"] = info
+        src, info = _points_main(members, chosen, vk)
     elif form == "compute":
-        src, info = _compute_main(members, [(sf, c) for sf, c in functions if sf.side == side], needs,
-                                  context, side)
-        parts.append(src)
-        interface["compute"] = info
+        src, info = _compute_main(members, chosen, needs, context, side, vk)
+    elif form == "function":
+        (sf, _), = chosen
+        name = wrapper_name(sf.material, "\n".join(parts))
+        src, params = wrapper(name, sf.name, needs.layers, context)
+        info = {"name": name, "material": sf.material, "output": sf.label, "side": sf.side,
+                "returns": "vec3", "parameters": params, "calls": sf.name}
+    else:
+        return GlslResult("\n".join(parts), interface)
+    parts.append(src)
+    interface[form] = info
     return GlslResult("\n".join(parts), interface)
 
 
@@ -358,6 +397,9 @@ INTERFACE_SCHEMA = {
         "compute": {"type": "object", "required": ["local_size", "image", "uniforms", "side", "function"]},
         "points": {"type": "object", "required": ["local_size", "points", "values", "count_uniform",
                                                   "function"]},
+        "function": {"type": "object", "required": ["name", "material", "output", "side", "returns",
+                                                    "parameters", "calls"]},
+        "vulkan": {"type": "object", "required": ["scene_block", "samplers"]},
     },
     "additionalProperties": False,
 }

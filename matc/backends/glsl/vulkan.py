@@ -1,0 +1,79 @@
+"""The Vulkan dialect of the GLSL forms (``--target glsl-vulkan``): GLSL 4.50
+as ``glslangValidator -V`` takes it.  Vulkan has no loose uniforms and no
+initialisers, so the scene's values go into one std140 uniform block (set 0,
+binding 0) whose layout, offsets and default values the interface gives; the
+samplers follow it in set 0; what a complete form writes (the compute form's
+image, the points form's buffers) is set 1, and its few per-dispatch values
+are push constants.  The block has no instance name, so the functions read
+``matc_light_count`` and the rest exactly as in the OpenGL dialect."""
+from __future__ import annotations
+
+SCENE_BLOCK = "MatcScene"
+SCENE_SET, SCENE_BINDING = 0, 0
+OUTPUT_SET = 1
+
+#: std140 (base alignment, size) of each non-opaque uniform type
+_STD140 = {"int": (4, 4), "uint": (4, 4), "vec3": (16, 12), "vec4": (16, 16)}
+
+
+def _round_up(n: int, to: int) -> int:
+    return (n + to - 1) // to * to
+
+
+def std140_layout(members) -> tuple[list[dict], int]:
+    """([{name, type, array, offset, stride}], block size) for ``members``
+    ((name, type, array length or 0)) under std140: an array's elements are
+    each 16 bytes apart, a vec3 starts on 16."""
+    out, offset = [], 0
+    for name, gtype, array in members:
+        align, size = _STD140[gtype]
+        if array:
+            stride = _round_up(size, 16)
+            offset = _round_up(offset, 16)
+            out.append({"name": name, "type": gtype, "array": array, "offset": offset, "stride": stride})
+            offset += stride * array
+        else:
+            offset = _round_up(offset, align)
+            out.append({"name": name, "type": gtype, "array": None, "offset": offset, "stride": None})
+            offset += size
+    return out, _round_up(offset, 16)
+
+
+def scene_declarations(uniforms: dict) -> tuple[str, dict]:
+    """(GLSL, interface entry) of the scene's uniforms (scene.declare_uniform's
+    entries): the non-opaque ones as the std140 block, then one binding per
+    sampler.  An empty scene declares nothing (the block would be empty)."""
+    plain = [u for u in uniforms.values() if u["type"] != "sampler2D"]
+    samplers = [u for u in uniforms.values() if u["type"] == "sampler2D"]
+    text, info = "", {"scene_block": None, "samplers": []}
+    if plain:
+        layout, size = std140_layout([(u["name"], u["type"], u["array"] or 0) for u in plain])
+        lines = [f"    {u['type']} {u['name']}" + (f"[{u['array']}]" if u["array"] else "") +
+                 f";  // offset {m['offset']}" for u, m in zip(plain, layout)]
+        text = (f"// The scene's values (defaults: the interface JSON, --interface-out).\n"
+                f"layout(std140, set = {SCENE_SET}, binding = {SCENE_BINDING}) uniform {SCENE_BLOCK}\n{{\n"
+                + "\n".join(lines) + "\n};\n")
+        info["scene_block"] = {"name": SCENE_BLOCK, "set": SCENE_SET, "binding": SCENE_BINDING,
+                               "layout": "std140", "size": size, "members": layout}
+    for k, u in enumerate(samplers, start=SCENE_BINDING + 1):
+        text += f"layout(set = {SCENE_SET}, binding = {k}) uniform sampler2D {u['name']};\n"
+        info["samplers"].append({"name": u["name"], "set": SCENE_SET, "binding": k})
+    return text, info
+
+
+def push_constants(block: str, members) -> tuple[str, dict]:
+    """A push-constant block of ``members`` ((name, type)): (GLSL, interface
+    entry with its std430 offsets, which for these scalars and vec3s are
+    std140's)."""
+    layout, size = std140_layout([(n, t, 0) for n, t in members])
+    body = "".join(f"    {t} {n};\n" for n, t in members)
+    return (f"layout(push_constant) uniform {block}\n{{\n{body}}};\n",
+            {"name": block, "size": size, "members": layout})
+
+
+def image_binding() -> str:
+    return f"layout(rgba32f, set = {OUTPUT_SET}, binding = 0)"
+
+
+def buffer_binding(binding: int) -> str:
+    return f"layout(std430, set = {OUTPUT_SET}, binding = {binding})"

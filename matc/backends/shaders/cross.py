@@ -1,0 +1,84 @@
+"""HLSL and MSL: the SPIR-V module translated by SPIRV-Cross, so that one
+printer (the GLSL one, over the one semantics) makes every language and the
+translation is a tool's, checked by glslang's HLSL front end.
+
+For the ``function`` form the translation of the harness (spirv.harness) is
+cut back to what a person pastes: the top-level declarations that mention the
+harness or SPIRV-Cross's entry-point scaffolding are dropped, the scene block's
+members get their GLSL names back (SPIRV-Cross prefixes them with an id), the
+registers are left to the engine, and HLSL gains the ``<name>_float`` form
+Unity's Custom Function node calls."""
+from __future__ import annotations
+
+import re
+
+from matc.backends.shaders.spirv import HARNESS
+from matc.backends.shaders.tools import run
+
+HLSL_MODELS = ("5.0", "6.0")
+MSL_VERSION = "2.0"
+#: identifiers only the harness and SPIRV-Cross's entry point hold
+_SCAFFOLD = re.compile(rf"\b({HARNESS}\w*|SPIRV_Cross_\w+|frag_main|main0\w*|gl_FrontFacing)\b")
+_HLSL_TYPES = {"vec2": "float2", "vec3": "float3"}
+
+
+def translate(spv: bytes, language: str, target: str, hlsl_model: str = "5.0") -> str:
+    """SPIRV-Cross's HLSL (shader model ``hlsl_model``) or MSL (Metal 2) for ``spv``."""
+    if language == "hlsl":
+        args = ["--hlsl", "--shader-model", hlsl_model.replace(".", "")]
+    else:
+        args = ["--msl", "--msl-version", "20000"]
+    return run("spirv-cross", target, ["in.spv", *args, "--output", "out.txt"], {"in.spv": spv},
+               output="out.txt").decode("utf-8")
+
+
+def top_level(text: str) -> list[str]:
+    """``text`` cut into its top-level declarations (brace depth 0), each with
+    the lines (comments, attributes) that lead up to it."""
+    chunks, cur, depth = [], [], 0
+    for line in text.splitlines():
+        if not cur and not line.strip():
+            continue
+        cur.append(line)
+        depth += line.count("{") - line.count("}")
+        s = line.strip()
+        if depth == 0 and (s.endswith(";") or s.endswith("}")) and not s.startswith("#"):
+            chunks.append("\n".join(cur))
+            cur = []
+    if cur:
+        chunks.append("\n".join(cur))
+    return chunks
+
+
+def _rename_scene_hlsl(text: str) -> str:
+    # cbuffer MatcScene { int _1119_matc_light_count : packoffset(c0); ... }: HLSL's
+    # cbuffer members are globals, so the GLSL names are free
+    for prefixed, plain in set(re.findall(r"\b(_\d+_(matc_\w+))\b", text)):
+        text = re.sub(rf"\b{prefixed}\b", plain, text)
+    return re.sub(r"\s*:\s*register\(\w+\)", "", text)
+
+
+def _rename_scene_msl(text: str) -> str:
+    for ident in set(re.findall(r"constant MatcScene& (\w+)", text)):
+        text = re.sub(rf"\b{ident}\b", "matc_scene", text)
+    return re.sub(r"\s*\[\[(buffer|texture|sampler)\(\d+\)\]\]", "", text)
+
+
+def unity_form(function: dict) -> str:
+    """``void <name>_float(..., out float3 color)``: what Unity's Custom Function
+    node (File mode, name ``<name>``, precision float) calls."""
+    params = function["parameters"]
+    args = ", ".join(f"{_HLSL_TYPES[p['type']]} {p['name']}" for p in params)
+    call = ", ".join(p["name"] for p in params)
+    return (f"// Unity Shader Graph Custom Function node (File mode): name {function['name']}\n"
+            f"void {function['name']}_float({args}, out float3 color)\n{{\n"
+            f"    color = {function['name']}({call});\n}}\n")
+
+
+def paste_form(text: str, language: str, function: dict) -> str:
+    """SPIRV-Cross's translation of the harness, as the function to paste."""
+    kept = [c for c in top_level(text) if not _SCAFFOLD.search(c)]
+    body = "\n\n".join(kept) + "\n"
+    if language == "hlsl":
+        return _rename_scene_hlsl(body) + "\n" + unity_form(function)
+    return _rename_scene_msl(body)

@@ -1,0 +1,66 @@
+"""The external shader tools the SPIR-V, HLSL and MSL targets run: each found
+on PATH, each missing one a usage error (exit 2) naming its Debian package,
+each run in a temporary directory so that nothing but the requested output is
+ever written."""
+from __future__ import annotations
+
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+from matc.diagnostics import MatcError, diag
+
+#: tool -> the Debian package that installs it
+PACKAGES = {"glslangValidator": "glslang-tools", "spirv-val": "spirv-tools", "spirv-cross": "spirv-cross"}
+#: what each target runs
+NEEDED = {"glsl": (), "glsl-vulkan": (), "spirv": ("glslangValidator", "spirv-val"),
+          "hlsl": ("glslangValidator", "spirv-val", "spirv-cross"),
+          "msl": ("glslangValidator", "spirv-val", "spirv-cross")}
+#: a shader the tools take longer than this on is refused, not waited for
+TIMEOUT_S = 300
+
+
+def _error(msg: str) -> MatcError:
+    return MatcError([diag("E901", msg)])
+
+
+def find(name: str, target: str) -> str:
+    """The path of tool ``name``, or the error saying what to install."""
+    path = shutil.which(name)
+    if path is None:
+        pkg = PACKAGES[name]
+        raise _error(f"--target {target} needs {name}, which is not on PATH: install Debian's {pkg} "
+                     f"(apt-get install {pkg}) or your system's package of it")
+    return path
+
+
+def check_tools(target: str) -> None:
+    """Every tool ``target`` runs is there (before any work is done)."""
+    for name in NEEDED.get(target, ()):
+        find(name, target)
+
+
+def run(name: str, target: str, args: list, inputs: dict, output: str = "") -> bytes:
+    """Run tool ``name`` with ``args`` in a fresh directory holding ``inputs``
+    (file name -> bytes); the bytes of ``output`` there ("" : its standard
+    output).  A tool that fails is an error quoting its first lines."""
+    exe = find(name, target)
+    with tempfile.TemporaryDirectory(prefix="matc-shader-") as d:
+        for fname, data in inputs.items():
+            (Path(d) / fname).write_bytes(data)
+        try:
+            r = subprocess.run([exe, *args], cwd=d, capture_output=True, timeout=TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            raise _error(f"{name} took more than {TIMEOUT_S} s on the shader; nothing written") from None
+        except OSError as e:
+            raise _error(f"{name} could not be run: {e.strerror or e}") from None
+        said = (r.stdout + r.stderr).decode("utf-8", "replace").strip().splitlines()
+        if r.returncode != 0:
+            # matc's own shader refused: a matc bug, reported as such, never a traceback
+            head = "; ".join(line.strip() for line in said if line.strip())[:600]
+            raise _error(f"{name} refused the shader matc made for --target {target} "
+                         f"(please report it): {head}")
+        if output:
+            return (Path(d) / output).read_bytes()
+        return r.stdout
