@@ -1,0 +1,255 @@
+"""The shader targets beyond OpenGL GLSL (matc.backends.shaders): GLSL for
+Vulkan accepted by ``glslangValidator -V``, SPIR-V accepted by spirv-val, HLSL
+compiled back to SPIR-V by glslang's HLSL front end, MSL checked for shape
+(no Metal compiler runs on Linux), for the golden programs, every stdlib
+material and random graphs; --stage and the tools' absence on the command
+line."""
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+
+from cli_support import matc
+from shader_support import (SPIRV_MAGIC, assert_hlsl_compiles, assert_msl_parses, assert_spirv_valid,
+                            assert_vulkan_glsl_ok, hlsl_entry, need)
+from matc.backends.glsl import emit_glsl
+from matc.backends.shaders import emit_shader, resolve_form
+from matc.backends.shaders.spirv import harness
+from matc.compiler import compile_paths
+from matc.diagnostics import MatcError
+from matc.ir.context import DEFAULT_LAYERS, BakeContext
+
+ROOT = Path(__file__).resolve().parent.parent
+STDLIB = sorted(p for p in (ROOT / "matc" / "data" / "stdlib_materials").glob("*.mat") if p.name != "common.mat")
+GOLDEN = sorted((ROOT / "tests" / "golden" / "glsl").glob("*.mat"))
+#: the golden programs' layers (as test_glsl's golden context)
+CONTEXT = BakeContext(layers={**DEFAULT_LAYERS, "a": "u", "b": "position", "c": (0.25, -0.0, 2.0)})
+
+
+def _program(path):
+    res = compile_paths([str(path)])
+    assert res.program is not None, res.diagnostics
+    return res.program
+
+
+def _side(program):
+    """(label, side) of the first linked output side."""
+    from matc.backends.glsl.emit import sides
+    _, label, side, _, _ = next(iter(sides(program)))
+    return label, side
+
+
+# --------------------------------------------------------------------------- GLSL for Vulkan
+
+@pytest.mark.parametrize("path", GOLDEN, ids=[p.stem for p in GOLDEN])
+def test_vulkan_glsl_every_form_is_accepted_by_glslang_for_vulkan(path):
+    program = _program(path)
+    for form, stage in (("fragment", "frag"), ("compute", "comp"), ("points", "comp")):
+        res = emit_glsl(program, form=form, dialect="vulkan", context=CONTEXT)
+        assert "layout(push_constant)" in res.source or form == "fragment"
+        assert not re.search(r"^uniform (int|uint|vec3|vec4) ", res.source, re.M), form
+        assert_vulkan_glsl_ok(res.source, stage)
+    res = emit_glsl(program, form="function", dialect="vulkan", context=CONTEXT)
+    assert_vulkan_glsl_ok(harness(res.source, res.interface["function"]), "frag")
+    # the OpenGL dialect is what glslang -V refuses: the reason for the Vulkan one
+    gl = emit_glsl(program, form="fragment", context=CONTEXT)
+    if not gl.interface["uniforms"]:
+        return
+    with pytest.raises(AssertionError, match="uniforms outside a block|requires layout\\(binding"):
+        assert_vulkan_glsl_ok(gl.source, "frag")
+
+
+def test_scene_block_offsets_are_the_ones_spirv_reflects(tmp_path):
+    """The interface's std140 offsets are where the compiled module reads (SPIRV-Cross's reflection)."""
+    need("spirv-cross")
+    program = _program(ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat")
+    res = emit_shader(program, "spirv")
+    block = res.interface["vulkan"]["scene_block"]
+    (tmp_path / "m.spv").write_bytes(res.output)
+    r = subprocess.run(["spirv-cross", str(tmp_path / "m.spv"), "--reflect"], capture_output=True)
+    reflected = json.loads(r.stdout)
+    (ubo,) = reflected["ubos"]
+    assert (ubo["set"], ubo["binding"], ubo["block_size"]) == (0, 0, block["size"])
+    members = reflected["types"][ubo["type"]]["members"]
+    assert [(m["name"], m["offset"]) for m in members] == [(m["name"], m["offset"]) for m in block["members"]]
+    assert {s["name"]: s["binding"] for s in res.interface["vulkan"]["samplers"]} == \
+        {t["name"]: t["binding"] for t in reflected.get("textures", [])}
+
+
+# --------------------------------------------------------------------------- every target, end to end
+
+def _check_every_target(program, label="color", side="front", context=None):
+    kw = dict(output=label, side=side, context=context)
+    for stage in ("fragment", "compute"):
+        res = emit_shader(program, "spirv", stage=stage, **kw)
+        assert_spirv_valid(res.output)
+        hlsl = emit_shader(program, "hlsl", stage=stage, **kw).output.decode()
+        assert_hlsl_compiles(hlsl, {"fragment": "frag", "compute": "comp"}[stage])
+        assert_msl_parses(emit_shader(program, "msl", stage=stage, **kw).output.decode(), None)
+    for model in ("5.0", "6.0"):
+        res = emit_shader(program, "hlsl", hlsl_model=model, **kw)
+        fn = res.interface["function"]
+        text = res.output.decode()
+        assert f"void {fn['name']}_float(" in text and "register(" not in text
+        assert_hlsl_compiles(text + hlsl_entry(fn), "frag", "matc_check_main")
+    res = emit_shader(program, "msl", **kw)
+    assert_msl_parses(res.output.decode(), res.interface["function"])
+
+
+def test_every_target_for_a_small_material():
+    need("glslangValidator", "spirv-val", "spirv-cross")
+    _check_every_target(_program(ROOT / "matc" / "data" / "stdlib_materials" / "plain_gray.mat"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
+def test_every_target_for_every_stdlib_material(path):
+    need("glslangValidator", "spirv-val", "spirv-cross")
+    _check_every_target(_program(path))
+
+
+@pytest.mark.slow
+@settings(max_examples=int(os.environ.get("MATC_SHADER_EXAMPLES", "4")), deadline=None,
+          suppress_health_check=list(HealthCheck))
+@given(__import__("test_glsl_gl")._graphs())
+def test_every_target_for_random_graphs(material):
+    from matc.ir.fragments import Program
+    need("glslangValidator", "spirv-val", "spirv-cross")
+    program = Program((material,), None)
+    try:
+        label, side = _side(program)
+    except StopIteration:
+        return          # nothing linked: nothing to draw
+    context = BakeContext(layers={**DEFAULT_LAYERS, **{n: "position" for n in _layers(material)}})
+    try:
+        emit_glsl(program, form="function", output=label, side=side, context=context)
+    except MatcError:
+        return          # what the GLSL back-end refuses (test_glsl_gl checks it refuses as the evaluator)
+    _check_every_target(program, label, side, context)
+
+
+def _layers(material):
+    from matc.ir.fragments import Geometry
+    return {n for f in material.fragments.values() if isinstance(f, Geometry)
+            for n in (f.layer_r, f.layer_g, f.layer_b) if n}
+
+
+# --------------------------------------------------------------------------- the function form
+
+def test_function_form_names_one_function_of_plain_arguments():
+    program = _program(ROOT / "matc" / "data" / "stdlib_materials" / "wood.mat")
+    res = emit_glsl(program, form="function", dialect="vulkan")
+    fn = res.interface["function"]
+    assert fn["name"] == "matc_wood" and fn["calls"] == "matc_wood_color_front"
+    assert [p["name"] for p in fn["parameters"]][:5] == ["uv", "position", "normal", "eye", "view"]
+    assert "vec3 matc_wood(vec2 uv, vec3 position, vec3 normal, vec3 eye, vec3 view)" in res.source
+    # map_u and map_v come from uv, as matc bake takes them
+    assert "s.layer_map_u = vec3(uv.x);" in res.source
+
+
+def test_function_form_takes_a_layer_without_source_as_an_argument_and_dodges_library_names(tmp_path):
+    src = tmp_path / "m.mat"
+    src.write_text('material divide {\n output color(front: geometry("bump", "bump", "bump") / 3)\n}\n')
+    res = emit_glsl(_program(src), form="function", dialect="vulkan")
+    fn = res.interface["function"]
+    # matc_divide is the library's IEEE division: the wrapper takes the hex form
+    assert fn["name"] == "matc_0" + b"divide".hex() and "vec3 matc_divide(" not in res.source
+    assert fn["parameters"][-1]["name"] == "layer_bump"
+    assert_vulkan_glsl_ok(harness(res.source, fn), "frag")
+
+
+# --------------------------------------------------------------------------- --stage and the command line
+
+@pytest.mark.parametrize("target,stage,glsl_form,want", [
+    ("glsl", None, "functions", "functions"), ("glsl", "function", "functions", "function"),
+    ("glsl-vulkan", "compute", "functions", "compute"), ("glsl-vulkan", None, "points", "points"),
+    ("spirv", None, "functions", "fragment"), ("spirv", None, "points", "points"),
+    ("hlsl", None, "functions", "function"), ("msl", "fragment", "fragment", "fragment"),
+])
+def test_stage_picks_the_form(target, stage, glsl_form, want):
+    assert resolve_form(target, stage, glsl_form) == want
+
+
+@pytest.mark.parametrize("args,says", [
+    (["-t", "spirv", "--stage", "function"], "needs an entry point"),
+    (["-t", "hlsl", "--glsl-form", "functions"], None),     # the default form: hlsl's own default
+    (["-t", "glsl-vulkan", "--stage", "fragment", "--glsl-form", "compute"], "two different shaders"),
+    (["-t", "glsl-vulkan", "--glsl-version", "330", "--stage", "fragment"], "GLSL 450"),
+])
+def test_cli_refuses_what_cannot_be_made(tmp_path, args, says):
+    need("glslangValidator", "spirv-val", "spirv-cross")
+    out = tmp_path / "out"
+    r = matc("compile", ROOT / "matc" / "data" / "stdlib_materials" / "plain_gray.mat", *args, "-o", out,
+             text=True)
+    if says is None:
+        assert r.returncode == 0, r.stderr
+        return
+    assert r.returncode == 2 and "E901" in r.stderr and says in r.stderr, r.stderr
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("target,tool,package", [("spirv", "glslangValidator", "glslang-tools"),
+                                                 ("hlsl", "glslangValidator", "glslang-tools"),
+                                                 ("msl", "glslangValidator", "glslang-tools")])
+def test_cli_missing_tool_names_its_package(tmp_path, target, tool, package):
+    out = tmp_path / "out"
+    empty = tmp_path / "bin"
+    empty.mkdir()
+    r = matc("compile", ROOT / "matc" / "data" / "stdlib_materials" / "plain_gray.mat", "-t", target,
+             "-o", out, env={"PATH": str(empty)}, text=True)
+    assert r.returncode == 2, r.stderr
+    assert tool in r.stderr and f"apt-get install {package}" in r.stderr and "Traceback" not in r.stderr
+    assert not out.exists() and list(tmp_path.iterdir()) == [empty]
+
+
+def test_cli_missing_spirv_cross_names_its_package(tmp_path):
+    """glslang and spirv-val there, SPIRV-Cross not: checked before any work."""
+    need("glslangValidator", "spirv-val")
+    bindir = tmp_path / "bin"
+    bindir.mkdir()
+    for t in ("glslangValidator", "spirv-val"):
+        (bindir / t).symlink_to(__import__("shutil").which(t))
+    r = matc("compile", ROOT / "matc" / "data" / "stdlib_materials" / "plain_gray.mat", "-t", "msl",
+             env={"PATH": str(bindir)}, text=True)
+    assert r.returncode == 2 and "spirv-cross" in r.stderr and "apt-get install spirv-cross" in r.stderr
+    assert r.stdout == ""
+
+
+def test_cli_writes_spirv_deterministically_and_refuses_a_terminal(tmp_path):
+    need("glslangValidator", "spirv-val")
+    src = ROOT / "matc" / "data" / "stdlib_materials" / "checker.mat"
+    a, b = tmp_path / "a.spv", tmp_path / "b.spv"
+    for out in (a, b):
+        r = matc("compile", src, "-t", "spirv", "-o", out, text=True)
+        assert r.returncode == 0, r.stderr
+    assert a.read_bytes() == b.read_bytes() and a.read_bytes()[:4] == SPIRV_MAGIC
+    if sys.platform == "win32":
+        return
+    import pty
+    master, slave = pty.openpty()
+    try:
+        r = subprocess.run([sys.executable, "-m", "matc", "compile", str(src), "-t", "spirv"], stdout=slave,
+                           stderr=subprocess.PIPE, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    finally:
+        os.close(slave)
+        os.close(master)
+    assert r.returncode == 2 and b"refusing to write binary output to a terminal" in r.stderr
+
+
+def test_cli_hlsl_and_interface(tmp_path):
+    need("glslangValidator", "spirv-val", "spirv-cross")
+    itf = tmp_path / "i.json"
+    r = matc("compile", ROOT / "matc" / "data" / "stdlib_materials" / "checker.mat", "-t", "hlsl",
+             "--interface-out", itf, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("// Generated by matc")
+    assert "float3 matc_checker(float2 uv, float3 position, float3 normal, float3 eye, float3 view)" in r.stdout
+    got = json.loads(itf.read_text())
+    assert got["form"] == "function" and got["function"]["name"] == "matc_checker" and "vulkan" in got
