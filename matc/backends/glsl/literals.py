@@ -7,17 +7,19 @@ expressions (uniform initialisers), where that is not allowed,
 """
 from __future__ import annotations
 
+import functools
 import math
 import struct
 
 NAN = "uintBitsToFloat(0x7fc00000u)"
+_F32, _U32 = struct.Struct("<f"), struct.Struct("<I")
 
 
 def to_float32(x: float) -> float:
     """``x`` rounded to the nearest float32 (overflow to inf), as the float32
     evaluator and a GPU both hold it."""
     try:
-        return struct.unpack("<f", struct.pack("<f", x))[0]
+        return _F32.unpack(_F32.pack(x))[0]
     except OverflowError:
         return float("inf") if x > 0 else float("-inf")
 
@@ -25,10 +27,10 @@ def to_float32(x: float) -> float:
 def float32_bits(x: float) -> int:
     if x != x:
         return 0x7FC00000
-    x = to_float32(x)
-    if x in (float("inf"), float("-inf")):
+    try:
+        return _U32.unpack(_F32.pack(x))[0]
+    except OverflowError:       # past float32's range: rounds to an infinity
         return 0x7F800000 | (0x80000000 if x < 0 else 0)
-    return struct.unpack("<I", struct.pack("<f", x))[0]
 
 
 def _f32(bits: int):
@@ -53,13 +55,39 @@ def _fraction(text: str):
     return Fraction(text)
 
 
+def _float32_of_bits(bits: int) -> float:
+    return _F32.unpack(_U32.pack(bits))[0]
+
+
+def _reads_back(s: str, f: float) -> bool:
+    """_nearest_float32_exact(s, f), in floats where that is the same answer:
+    a decimal whose double rounds to ``f`` lies strictly inside ``f``'s
+    rounding interval unless that double is one of its midpoints (exact in
+    float64, and rounding is monotonic), which only the exact test settles."""
+    d = float(s)
+    if to_float32(d) != f:
+        return False
+    bits = float32_bits(abs(f))
+    mag, a = abs(f), abs(d)
+    below = _float32_of_bits(bits - 1)
+    above = _float32_of_bits(bits + 1) if bits < 0x7F7FFFFF else mag + (mag - below)
+    if a != (below + mag) / 2 and a != (above + mag) / 2:
+        return True
+    return _nearest_float32_exact(_fraction(s), f)
+
+
 def float_literal(x: float) -> str:
     """A GLSL expression for float32(x), exact.  Ordinary values print as the
     shortest decimal that every correctly rounding parser reads back as the
     same float32; NaN, +-inf, -0.0 and subnormals (which have no literal, or
     which drivers flush) are written as their bit pattern."""
-    f = to_float32(x)
-    bits = float32_bits(f)
+    return _literal_of_bits(float32_bits(x))
+
+
+@functools.lru_cache(maxsize=1 << 16)
+def _literal_of_bits(bits: int) -> str:
+    # by bit pattern: 0.0 and -0.0 are equal keys to a cache of floats
+    f = _float32_of_bits(bits)
     exp = (bits >> 23) & 0xFF
     if f != f or exp == 0xFF or exp == 0 and bits & 0x7FFFFF or bits == 0x80000000:
         return f"uintBitsToFloat(0x{bits:08x}u)"
@@ -67,7 +95,7 @@ def float_literal(x: float) -> str:
         return "0.0"
     for p in range(1, 10):
         s = f"{f:.{p}g}"
-        if to_float32(float(s)) == f and _nearest_float32_exact(_fraction(s), f):
+        if _reads_back(s, f):
             break
     else:  # pragma: no cover - 9 significant digits always round-trip a float32
         s = f"{f:.9g}"

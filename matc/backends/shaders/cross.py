@@ -55,7 +55,7 @@ def _rename_scene_hlsl(text: str) -> str:
     # cbuffer members are globals, so the GLSL names are free
     for prefixed, plain in set(re.findall(r"\b(_\d+_(matc_\w+))\b", text)):
         text = re.sub(rf"\b{prefixed}\b", plain, text)
-    return re.sub(r"\s*:\s*register\(\w+\)", "", text)
+    return re.sub(r"\s*:\s*register\([^)]*\)", "", text)
 
 
 def _rename_scene_msl(text: str) -> str:
