@@ -5,8 +5,8 @@ with --tools the whole target, glslang, spirv-val and SPIRV-Cross included.
 
     python bench/bench_shaders.py [--repeat 5] [--tools] [--material NAME]
 
-Prints one line per material: the best of --repeat runs of each, in ms, and
-the largest; exit status 1 when a material's generation is over budget.
+Prints one line per material: the best of --repeat runs of each, in ms of
+CPU time (the tools: wall time), and the largest; exit status 1 when a material's generation is over budget.
 """
 from __future__ import annotations
 
@@ -20,12 +20,17 @@ sys.path.insert(0, str(ROOT))
 BUDGET_MS = 20.0
 
 
-def _best_ms(fn, repeat: int) -> float:
+def _best_ms(fn, repeat: int, clock=time.process_time) -> float:
+    """The best of ``repeat`` runs of ``fn``, in ms of ``clock``: this process's
+    CPU time by default (the 2-core machine is shared; its wall clock is not
+    matc's), each run with the literal cache empty, as a fresh process has it."""
+    from matc.backends.glsl.literals import _literal_of_bits
     best = float("inf")
     for _ in range(repeat):
-        t = time.perf_counter()
+        _literal_of_bits.cache_clear()
+        t = clock()
         fn()
-        best = min(best, time.perf_counter() - t)
+        best = min(best, clock() - t)
     return best * 1000
 
 
@@ -51,7 +56,7 @@ def main() -> int:
         worst = max(worst, *gen)
         line = f"{p.stem:16s} " + " ".join(f"{t:9.2f}" for t in gen)
         if args.tools:
-            line += " " + " ".join(f"{_best_ms(lambda t=t: emit_shader(program, t), 1):7.0f}"
+            line += " " + " ".join(f"{_best_ms(lambda t=t: emit_shader(program, t), 1, time.perf_counter):7.0f}"
                                    for t in ("spirv", "hlsl", "msl"))
         print(line, flush=True)
     print(f"largest generation time {worst:.2f} ms (budget {BUDGET_MS:.0f} ms)")

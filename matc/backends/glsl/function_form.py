@@ -7,8 +7,6 @@ context's layer sources (map_u and map_v from uv, vertex from position, as
 matc bake takes them); a layer without a source is one more argument."""
 from __future__ import annotations
 
-import re
-
 from matc.backends.glsl.literals import vec3_literal
 from matc.backends.glsl.names import comment_text, layer_field, mangle
 
@@ -36,9 +34,24 @@ def wrapper_name(material: str, taken: str) -> str:
     already holds (a material named ``divide`` or ``light_count``): then the
     material part's hex form, which no plain name nor helper looks like."""
     name = f"matc_{mangle(material)}"
-    if re.search(rf"\b{re.escape(name)}\b", taken):
+    if _holds_identifier(taken, name):
         name = "matc_0" + material.encode("utf-8").hex()
     return name
+
+
+def _holds_identifier(text: str, name: str) -> bool:
+    # str.find, not a \b regex: the text is a whole shader, the name a prefix of many of its words
+    i = text.find(name)
+    while i >= 0:
+        end = i + len(name)
+        if (i == 0 or not _word(text[i - 1])) and (end == len(text) or not _word(text[end])):
+            return True
+        i = text.find(name, i + 1)
+    return False
+
+
+def _word(ch: str) -> bool:
+    return ch.isalnum() or ch == "_"
 
 
 def wrapper(name: str, side_function: str, layers, context) -> tuple[str, list[dict]]:

@@ -17,7 +17,7 @@ import contextlib
 import math
 
 from matc.backends.glsl import scene
-from matc.backends.glsl.literals import float_literal, to_float32, vec3_literal
+from matc.backends.glsl.literals import float32_bits, float_literal, to_float32, vec3_literal
 from matc.backends.glsl.names import animation_uniform, bitmap_sampler, comment_text, layer_field
 from matc.semantics.lighting import point_light
 from matc.semantics.noise import UNTILED
@@ -100,6 +100,7 @@ class Recorder:
         self.indent = "    "
         self.n = 0
         self.known: dict = {}           # (kind, text) -> the local holding it: one node per value
+        self.literals: dict = {}        # float32 bits -> its literal
 
     # -- nodes ---------------------------------------------------------------
     @contextlib.contextmanager
@@ -122,7 +123,11 @@ class Recorder:
         if kind == "int":
             return Expr(self, str(int(x)), "int", int(x))
         f = to_float32(float(x))
-        return Expr(self, float_literal(f), "float", f)
+        key = float32_bits(f)           # not f: 0.0 and -0.0 are equal keys
+        got = self.literals.get(key)
+        if got is None:                 # one node per literal (a ramp's take asks for each point, per channel)
+            got = self.literals[key] = Expr(self, float_literal(f), "float", f)
+        return got
 
     def leaf(self, text: str, kind: str = "float") -> Expr:
         return Expr(self, text, kind)
