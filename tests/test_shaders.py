@@ -253,3 +253,45 @@ def test_cli_hlsl_and_interface(tmp_path):
     assert "float3 matc_checker(float2 uv, float3 position, float3 normal, float3 eye, float3 view)" in r.stdout
     got = json.loads(itf.read_text())
     assert got["form"] == "function" and got["function"]["name"] == "matc_checker" and "vulkan" in got
+
+
+# --------------------------------------------------------------------------- SPIR-V on a real driver
+
+#: stdlib materials without a bitmap or an image environment (naga, wgpu's
+#: SPIR-V reader, takes no combined image sampler) and small enough for
+#: lavapipe to compile in seconds
+WGPU_STDLIB = ("fog", "plain_gray", "rim", "toon")
+
+
+def _same_bits(got, ref):
+    import numpy as np
+    got, ref = np.asarray(got, np.float32), np.asarray(ref, np.float32)
+    return (got.view(np.uint32) == ref.view(np.uint32)) | (np.isnan(got) & np.isnan(ref))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", WGPU_STDLIB)
+def test_spirv_on_wgpu_agrees_with_the_float32_evaluator_bit_for_bit(name):
+    """The points form's SPIR-V run through wgpu (on lavapipe here) gives the
+    float32 evaluator's bits wherever that is finite, at the bake plane and
+    at extreme points; where it is NaN or infinite, anything, as for GL: the
+    driver folds x * 0.0 to 0.0 for a compile-time 0 (matc-glsl(7)).  naga
+    drops NoContraction ("Unknown decoration"), which lavapipe did not need."""
+    import numpy as np
+    from shader_support import run_points_spirv, wgpu_device
+    from test_glsl_gl import _extreme_points
+    from matc.engines.evaluate import evaluate, plane_points
+    from matc.engines.gl_compute import _records
+    need("glslangValidator", "spirv-val")
+    device = wgpu_device()
+    program = _program(ROOT / "matc" / "data" / "stdlib_materials" / f"{name}.mat")
+    (m,) = program.materials
+    res = emit_shader(program, "spirv", glsl_form="points")
+    layers = {entry["member"]: entry["layer"] for entry in res.interface["layers"]}
+    layout = [dict(item, layer=layers.get(item["member"])) for item in res.interface["points"]["points"]["layout"]]
+    ctx = BakeContext()
+    for what, (pts, n) in (("plane", (plane_points(37, 23), 37 * 23)), ("extremes", _extreme_points(100))):
+        got = run_points_spirv(device, res.output, res.interface, _records(m, pts, ctx, layout, n))
+        ref = evaluate(m, "color", "front", points=pts, context=ctx, dtype=np.float32).reshape(n, 3)
+        same = _same_bits(got, ref) | ~np.isfinite(ref)
+        assert same.all(), (what, np.argwhere(~same)[:5].tolist(), got[~same][:5], ref[~same][:5])

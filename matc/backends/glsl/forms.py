@@ -201,9 +201,11 @@ def _points_main(members, functions, vk: bool):
     if vk:
         count, pushed = vulkan.push_constants("MatcCount", [("matc_count", "uint")])
     buffers = [vulkan.buffer_binding(k) if vk else f"layout(std430, binding = {k})" for k in (0, 1)]
+    # no writeonly in Vulkan: naga (wgpu's SPIR-V reader) refuses it on a storage buffer
+    access = "" if vk else "writeonly "
     src = f"""layout(local_size_x = 64) in;
 {buffers[0]} readonly buffer MatcPoints {{ float matc_points[]; }};
-{buffers[1]} writeonly buffer MatcValues {{ float matc_values[]; }};
+{buffers[1]} {access}buffer MatcValues {{ float matc_values[]; }};
 {count}
 void main()
 {{
