@@ -103,9 +103,22 @@ def _check_every_target(program, label="color", side="front", context=None):
     assert_msl_parses(res.output.decode(), res.interface["function"])
 
 
-def test_every_target_for_a_small_material():
+def test_every_target_for_a_small_material_with_a_scene():
     need("glslangValidator", "spirv-val", "spirv-cross")
-    _check_every_target(_program(ROOT / "matc" / "data" / "stdlib_materials" / "plain_gray.mat"))
+    program = _program(ROOT / "matc" / "data" / "stdlib_materials" / "toon.mat")
+    assert emit_glsl(program, form="function", dialect="vulkan").interface["vulkan"]["scene_block"]
+    _check_every_target(program)     # SM 6.0's register(b0, space0) included
+
+
+def test_vulkan_interfaces_follow_the_schema():
+    import jsonschema
+    from matc.backends.glsl import INTERFACE_SCHEMA
+    v = jsonschema.Draft202012Validator(INTERFACE_SCHEMA)
+    for path in GOLDEN:
+        for form in ("function", "fragment", "compute", "points"):
+            res = emit_glsl(_program(path), form=form, dialect="vulkan", context=CONTEXT)
+            errors = [e.message for e in v.iter_errors(json.loads(json.dumps(res.interface)))]
+            assert not errors, (path.name, form, errors)
 
 
 @pytest.mark.slow
