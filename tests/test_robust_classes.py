@@ -63,6 +63,8 @@ READING = {
     "compile-bytes": (["compile", "P", "--target", "bytes"], (), False),
     "compile-json": (["compile", "P", "--target", "json"], (), True),
     "compile-glsl": (["compile", "P", "--target", "glsl"], (), True),
+    # glslang and spirv-val run in a directory of their own: nothing else is touched
+    "compile-spirv": (["compile", "P", "--target", "spirv", "-o", "out.spv"], ("out.spv",), True),
     "lint-text": (["lint", "P"], (), True),
     "lint-json": (["lint", "P", "--format", "json"], (), True),
     "lint-sarif": (["lint", "P", "--format", "sarif"], (), True),

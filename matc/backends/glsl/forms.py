@@ -71,14 +71,18 @@ def _precise_define(version: str) -> str:
     return "#ifndef MATC_PRECISE\n#define MATC_PRECISE\n#endif\n"
 
 
-def _chosen_sides(program: Program, form: str, material, output, side) -> tuple[str, list[str]]:
+def _chosen_sides(program: Program, form: str, material, output, side,
+                  source_name=None) -> tuple[str, list[str]]:
     """(material, function names) of a complete shader: the asked side, or for
     the fragment form both sides of the output (whichever it links)."""
     have = [(m.name, label, sd, same) for m, label, sd, _, same in sides(program)
             if (material is None or m.name == material) and label == output]
     names = [n for n, _, sd, _ in have if sd == side or form == "fragment"]
     if not names:
-        what = f"material '{material}'" if material else "the program"
+        from matc.display import display
+        # the input named: an empty file or one without the output is the input's trouble
+        what = f"material '{material}'" if material else \
+            f"{display(source_name)}: the program" if source_name else "the program"
         which = "a linked side" if form == "fragment" else f"a {side} side"
         raise usage_error(f"{what} has no {output!r} output with {which} to build a complete "
                      f"{form} shader from")
@@ -133,7 +137,7 @@ def emit_glsl(program: Program, *, version: str = "450", form: str = "functions"
         context = context.replace(alternative=alternative)
     keep, target = None, None
     if form != "functions":
-        target, keep = _chosen_sides(program, form, material, output, side)
+        target, keep = _chosen_sides(program, form, material, output, side, source_name)
         # The first material of that name: a JSON or byte-stream input may hold
         # several of one name, and a complete shader draws one.
         program = Program(tuple(m for m in program.materials if m.name == target)[:1], program.source)
