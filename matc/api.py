@@ -148,7 +148,7 @@ def compile(sources, *, target: str = "bytes", optimise: bool = True, emit_ir: b
         got.stage = "check"
         return got
     try:
-        if target in _SHADER_TARGETS:
+        if target not in ("bytes", "json"):        # a shader: matc.backends.shaders checks which
             got.output, got.interface = _shader(res.program, target, dict(
                 version=glsl_version, output=glsl_output, side=glsl_side,
                 material=materials[0] if materials else None, stage=stage, glsl_form=glsl_form,
@@ -160,9 +160,6 @@ def compile(sources, *, target: str = "bytes", optimise: bool = True, emit_ir: b
         got.diagnostics.extend(e.diagnostics)
         got.stage = "emit"
     return got
-
-
-_SHADER_TARGETS = ("glsl", "glsl-vulkan", "spirv", "hlsl", "msl")
 
 
 def _shader(program, target, options, scene, interface):

@@ -180,6 +180,18 @@ def test_function_form_takes_a_layer_without_source_as_an_argument_and_dodges_li
 
 # --------------------------------------------------------------------------- --stage and the command line
 
+def test_the_command_line_offers_every_shader_target():
+    from matc.backends.shaders import TARGETS
+    from matc.commands.compile_cmd import SHADER_TARGETS, _targets
+    assert tuple(SHADER_TARGETS) == TARGETS and set(TARGETS) <= set(_targets())
+
+
+def test_api_refuses_an_unknown_target():
+    import matc
+    res = matc.compile(matc.Source("material m { output color(front: 0.5) }", "m.mat"), target="vhdl")
+    assert res.output is None and res.exit_status() == 2 and "no shader target 'vhdl'" in res.diagnostics[-1].message
+
+
 @pytest.mark.parametrize("target,stage,glsl_form,want", [
     ("glsl", None, "functions", "functions"), ("glsl", "function", "functions", "function"),
     ("glsl-vulkan", "compute", "functions", "compute"), ("glsl-vulkan", None, "points", "points"),
