@@ -186,6 +186,13 @@ def test_the_command_line_offers_every_shader_target():
     assert tuple(SHADER_TARGETS) == TARGETS and set(TARGETS) <= set(_targets())
 
 
+def test_cli_glsl_form_function_is_the_function_stage(tmp_path):
+    src = ROOT / "matc" / "data" / "stdlib_materials" / "toon.mat"
+    a, b = (matc("compile", src, "-t", "glsl", *opt, text=True) for opt in (["--glsl-form", "function"],
+                                                                              ["--stage", "function"]))
+    assert a.returncode == b.returncode == 0 and a.stdout == b.stdout and "vec3 matc_toon(vec2 uv" in a.stdout
+
+
 def test_api_refuses_an_unknown_target():
     import matc
     res = matc.compile(matc.Source("material m { output color(front: 0.5) }", "m.mat"), target="vhdl")

@@ -42,10 +42,11 @@ def _targets():
                    "big-endian: the published reading.")
 @click.option("--glsl-version", type=click.Choice(["330", "450"]), default="450", show_default=True,
               help="glsl: the #version the code targets (core profile).")
-@click.option("--glsl-form", type=click.Choice(["functions", "fragment", "compute", "points"]),
+@click.option("--glsl-form", type=click.Choice(["functions", "function", "fragment", "compute", "points"]),
               default="functions", show_default=True,
-              help="glsl: functions to paste into a shader, or a complete fragment shader, compute "
-                   "shader baking an image, or compute shader over a buffer of points (see matc-glsl(7)).")
+              help="glsl: functions to paste into a shader, one function of plain arguments (as --stage "
+                   "function), or a complete fragment shader, compute shader baking an image, or compute "
+                   "shader over a buffer of points (see matc-glsl(7)).")
 @click.option("--stage", type=click.Choice(["function", "fragment", "compute"]),
               help="Shader targets: one function of plain arguments to paste (default of hlsl and msl), "
                    "a complete fragment shader (default of spirv) or a compute shader baking an image.")
