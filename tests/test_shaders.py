@@ -17,6 +17,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 from cli_support import matc
+from glsl_support import functions_harness
 from shader_support import (SPIRV_MAGIC, assert_hlsl_compiles, assert_msl_parses, assert_spirv_valid,
                             assert_vulkan_glsl_ok, hlsl_entry, need)
 from matc.backends.glsl import emit_glsl
@@ -58,6 +59,9 @@ def test_vulkan_glsl_every_form_is_accepted_by_glslang_for_vulkan(path):
         assert_vulkan_glsl_ok(res.source, stage)
     res = emit_glsl(program, form="function", dialect="vulkan", context=CONTEXT)
     assert_vulkan_glsl_ok(harness(res.source, res.interface["function"]), "frag")
+    res = emit_glsl(program, form="functions", dialect="vulkan", context=CONTEXT)
+    every = functions_harness(res.source, "450", [f["name"] for f in res.interface["functions"]])
+    assert_vulkan_glsl_ok(every.replace("\nout vec4", "\nlayout(location = 0) out vec4"), "frag")
     # the OpenGL dialect is what glslang -V refuses: the reason for the Vulkan one
     gl = emit_glsl(program, form="fragment", context=CONTEXT)
     if not gl.interface["uniforms"]:
