@@ -248,6 +248,8 @@ def test_cli_missing_tool_names_its_package(tmp_path, target, tool, package):
 def test_cli_missing_spirv_cross_names_its_package(tmp_path):
     """glslang and spirv-val there, SPIRV-Cross not: checked before any work."""
     need("glslangValidator", "spirv-val")
+    if sys.platform == "win32":
+        pytest.skip("symbolic links need a privilege on Windows")
     bindir = tmp_path / "bin"
     bindir.mkdir()
     for t in ("glslangValidator", "spirv-val"):
