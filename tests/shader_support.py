@@ -124,43 +124,76 @@ def scene_block_bytes(interface: dict) -> bytes:
     return bytes(data)
 
 
+def points_resources(interface: dict, records) -> tuple[dict, bytes]:
+    """({(set, binding): (buffer kind, bytes or a size)}, push constants) of
+    matc's own points-form SPIR-V, as the interface lays them out."""
+    import struct
+    import numpy as np
+    n = records.shape[0]
+    res = {(1, 0): ("read-only-storage", np.ascontiguousarray(records, np.float32).tobytes()),
+           (1, 1): ("storage", n * 12)}
+    if interface["vulkan"]["scene_block"]:
+        res[(0, 0)] = ("uniform", scene_block_bytes(interface))
+    pushed = interface["points"]["push_constants"]["size"]
+    return res, struct.pack("<I", n).ljust(pushed, b"\0")
+
+
 def run_points_spirv(device, spv: bytes, interface: dict, records):
     """The points form's SPIR-V on ``device``: (N, 3) float32 values of the
     (N, stride) float32 surface ``records``, bound as the interface says
     (scene block set 0 binding 0, points and values set 1, count pushed)."""
-    import struct
+    resources, pushed = points_resources(interface, records)
+    return run_compute(device, spv, resources, pushed, records.shape[0], interface["points"]["local_size"][0])
+
+
+def run_compute(device, spv: bytes, resources: dict, pushed: bytes, n: int, local: int):
+    """Dispatch ``spv``'s main over ``n`` points, ``local`` a work group, with
+    ``resources`` ({(set, binding): (kind, bytes or a size)}; the one "storage"
+    buffer is read back as (n, 3) float32) and ``pushed`` as push constants."""
     import numpy as np
     import wgpu
-    n = records.shape[0]
     usage, stage = wgpu.BufferUsage, wgpu.ShaderStage.COMPUTE
+    kinds = {"uniform": usage.UNIFORM, "read-only-storage": usage.STORAGE, "storage": usage.STORAGE | usage.COPY_SRC}
     module = device.create_shader_module(code=spv)
-    layout0, entries0 = [], []
-    if interface["vulkan"]["scene_block"]:
-        ubuf = device.create_buffer_with_data(data=scene_block_bytes(interface), usage=usage.UNIFORM)
-        layout0.append({"binding": 0, "visibility": stage, "buffer": {"type": "uniform"}})
-        entries0.append({"binding": 0, "resource": {"buffer": ubuf}})
-    pbuf = device.create_buffer_with_data(data=np.ascontiguousarray(records, np.float32).tobytes(),
-                                          usage=usage.STORAGE)
-    vbuf = device.create_buffer(size=max(16, n * 12), usage=usage.STORAGE | usage.COPY_SRC)
-    bgl0 = device.create_bind_group_layout(entries=layout0)
-    bgl1 = device.create_bind_group_layout(entries=[
-        {"binding": 0, "visibility": stage, "buffer": {"type": "read-only-storage"}},
-        {"binding": 1, "visibility": stage, "buffer": {"type": "storage"}}])
-    pushed = interface["points"]["push_constants"]["size"]
+    sets = max(k[0] for k in resources) + 1
+    layouts, entries, out = [[] for _ in range(sets)], [[] for _ in range(sets)], None
+    for (group, binding), (kind, data) in sorted(resources.items()):
+        if isinstance(data, int):
+            buf = out = device.create_buffer(size=max(16, data), usage=kinds[kind])
+        else:
+            buf = device.create_buffer_with_data(data=data, usage=kinds[kind])
+        layouts[group].append({"binding": binding, "visibility": stage, "buffer": {"type": kind}})
+        entries[group].append({"binding": binding, "resource": {"buffer": buf}})
+    bgls = [device.create_bind_group_layout(entries=e) for e in layouts]
     pipeline = device.create_compute_pipeline(
-        layout=device.create_pipeline_layout(bind_group_layouts=[bgl0, bgl1], immediate_size=pushed),
+        layout=device.create_pipeline_layout(bind_group_layouts=bgls, immediate_size=len(pushed)),
         compute={"module": module, "entry_point": "main"})
-    groups = [device.create_bind_group(layout=bgl0, entries=entries0),
-              device.create_bind_group(layout=bgl1, entries=[{"binding": 0, "resource": {"buffer": pbuf}},
-                                                             {"binding": 1, "resource": {"buffer": vbuf}}])]
     enc = device.create_command_encoder()
     cp = enc.begin_compute_pass()
     cp.set_pipeline(pipeline)
-    for k, g in enumerate(groups):
-        cp.set_bind_group(k, g)
-    count = struct.pack("<I", n).ljust(pushed, b"\0")
-    cp.set_immediates(0, count, 0, pushed)
-    cp.dispatch_workgroups(-(-n // interface["points"]["local_size"][0]))
+    for k, (bgl, e) in enumerate(zip(bgls, entries)):
+        cp.set_bind_group(k, device.create_bind_group(layout=bgl, entries=e))
+    if pushed:
+        cp.set_immediates(0, pushed, 0, len(pushed))
+    cp.dispatch_workgroups(-(-n // local))
     cp.end()
     device.queue.submit([enc.finish()])
-    return np.frombuffer(device.queue.read_buffer(vbuf), np.float32)[:n * 3].reshape(n, 3)
+    return np.frombuffer(device.queue.read_buffer(out), np.float32)[:n * 3].reshape(n, 3)
+
+
+def hlsl_points_spirv(text: str) -> tuple[bytes, dict]:
+    """The HLSL points form compiled back by glslang's HLSL front end, and
+    where its buffers landed (name -> (set, binding), SPIRV-Cross's reflection)."""
+    import json
+    need("glslangValidator", "spirv-val", "spirv-cross")
+    with tempfile.TemporaryDirectory() as d:
+        (Path(d) / "s.hlsl").write_text(text)
+        # HLSL's registers are per kind (t, u, b): shifted apart, as Vulkan has one binding space
+        r = subprocess.run(["glslangValidator", "-D", "-V", "-S", "comp", "-e", "main", "--shift-UBO-binding", "4",
+                            "--auto-map-bindings", "-o", "s.spv", "s.hlsl"], cwd=d, capture_output=True, text=True)
+        assert r.returncode == 0, (r.stdout + r.stderr)[-3000:]
+        spv = (Path(d) / "s.spv").read_bytes()
+        assert_spirv_valid(spv)
+        r = subprocess.run(["spirv-cross", "s.spv", "--reflect"], cwd=d, capture_output=True, text=True)
+    got = json.loads(r.stdout)
+    return spv, {b["name"]: (b["set"], b["binding"]) for b in got.get("ssbos", []) + got.get("ubos", [])}

@@ -333,3 +333,38 @@ def test_spirv_on_wgpu_agrees_with_the_float32_evaluator_bit_for_bit(name):
         ref = evaluate(m, "color", "front", points=pts, context=ctx, dtype=np.float32).reshape(n, 3)
         same = _same_bits(got, ref) | ~np.isfinite(ref)
         assert same.all(), (what, np.argwhere(~same)[:5].tolist(), got[~same][:5], ref[~same][:5])
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="glslang's HLSL front end folds SPIRV-Cross's asfloat(0x7fc00000u) "
+                   "into a NaN constant, which naga (wgpu's SPIR-V reader) refuses: 'Float literal is NaN'")
+@pytest.mark.parametrize("name", WGPU_STDLIB[2:])
+def test_hlsl_compiled_back_runs_on_wgpu_with_the_same_bits(name):
+    """The HLSL points form, compiled back to SPIR-V by glslang's HLSL front
+    end, run through wgpu: the same values as matc's own SPIR-V, bit for bit.
+    Not yet: see the mark; the HLSL is still compiled back and validated
+    (test_every_target_*)."""
+    import numpy as np
+    from shader_support import hlsl_points_spirv, points_resources, run_compute, wgpu_device
+    from test_glsl_gl import _extreme_points
+    from matc.engines.gl_compute import _records
+    device = wgpu_device()
+    program = _program(ROOT / "matc" / "data" / "stdlib_materials" / f"{name}.mat")
+    (m,) = program.materials
+    ours = emit_shader(program, "spirv", glsl_form="points")
+    hlsl = emit_shader(program, "hlsl", glsl_form="points").output.decode()
+    spv, where = hlsl_points_spirv(hlsl)
+    layers = {entry["member"]: entry["layer"] for entry in ours.interface["layers"]}
+    layout = [dict(item, layer=layers.get(item["member"])) for item in ours.interface["points"]["points"]["layout"]]
+    pts, n = _extreme_points(100)
+    records = _records(m, pts, BakeContext(), layout, n)
+    resources, pushed = points_resources(ours.interface, records)
+    # SPIRV-Cross names the buffers by id; the scene block keeps its name, the count its block's
+    buffers = sorted(k for k in where if k not in ("MatcScene", "MatcCount"))
+    hlsl_res = {where[b]: resources[(1, k)] for k, b in enumerate(buffers)}
+    if "MatcScene" in where:
+        hlsl_res[where["MatcScene"]] = resources[(0, 0)]
+    hlsl_res[where["MatcCount"]] = ("uniform", pushed)
+    want = run_compute(device, ours.output, resources, pushed, n, 64)
+    got = run_compute(device, spv, hlsl_res, b"", n, 64)
+    assert np.array_equal(got.view(np.uint32), want.view(np.uint32))
