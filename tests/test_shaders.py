@@ -368,3 +368,17 @@ def test_hlsl_compiled_back_runs_on_wgpu_with_the_same_bits(name):
     want = run_compute(device, ours.output, resources, pushed, n, 64)
     got = run_compute(device, spv, hlsl_res, b"", n, 64)
     assert np.array_equal(got.view(np.uint32), want.view(np.uint32))
+
+
+def test_translations_keep_the_noise_tables_names(tmp_path):
+    """glslang keeps no name for a constant array and SPIRV-Cross calls it by
+    its id; the tables get their GLSL names back, told by their contents."""
+    need("glslangValidator", "spirv-val", "spirv-cross")
+    src = tmp_path / "n.mat"
+    src.write_text('material n {\n output color(front: noise(point, geometry("map_u", "map_v", "") * 4))\n}\n')
+    for target, decl in (("hlsl", "static const int matc_perm[256]"),
+                         ("msl", "constant spvUnsafeArray<int, 256> matc_perm")):
+        r = matc("compile", src, "-t", target, text=True)
+        assert r.returncode == 0, r.stderr
+        assert decl in r.stdout and "matc_point_salt" in r.stdout, target
+        assert not re.search(r"^(static const int|constant spvUnsafeArray<int, \d+>) _\d+", r.stdout, re.M)

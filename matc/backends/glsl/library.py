@@ -31,14 +31,21 @@ def _int_array(name: str, values) -> str:
     return f"const int {name}[{len(values)}] = int[{len(values)}](\n    {body});\n"
 
 
+def int_tables() -> dict[str, tuple]:
+    """The integer tables of matc.semantics.noise_tables, by their GLSL names."""
+    return {"matc_perm": tuple(nt.PERM), "matc_grad": tuple(c for g in nt.GRADIENTS for c in g),
+            "matc_point_salt": (*nt.POINT_JITTER_SALT, nt.POINT_VALUE_SALT)}
+
+
 def noise_tables() -> str:
     """The tables of matc.semantics.noise_tables as GLSL constants."""
     assert nt.PERIOD == len(nt.PERM) == 256, "the GLSL noise masks with & 255"
-    salts = (*nt.POINT_JITTER_SALT, nt.POINT_VALUE_SALT)
+    tables = int_tables()
+    salts = tables["matc_point_salt"]
     return ("// Noise tables: matc.semantics.noise_tables (Perlin's improved-noise permutation and "
             "gradients).\n"
-            + _int_array("matc_perm", nt.PERM)
-            + _int_array("matc_grad", [c for g in nt.GRADIENTS for c in g])
+            + _int_array("matc_perm", tables["matc_perm"])
+            + _int_array("matc_grad", tables["matc_grad"])
             + f"const float matc_period = {float_literal(float(nt.PERIOD))};\n"
             + f"const int matc_point_salt[4] = int[4]({', '.join(str(s) for s in salts)});\n"
             + f"const float matc_point_jitter_scale = {float_literal(nt.POINT_JITTER_SCALE)};\n"

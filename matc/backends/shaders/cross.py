@@ -28,8 +28,8 @@ def translate(spv: bytes, language: str, target: str, hlsl_model: str = "5.0") -
         args = ["--hlsl", "--shader-model", hlsl_model.replace(".", "")]
     else:
         args = ["--msl", "--msl-version", "20000"]
-    return run("spirv-cross", target, ["in.spv", *args, "--output", "out.txt"], {"in.spv": spv},
-               output="out.txt").decode("utf-8")
+    return name_tables(run("spirv-cross", target, ["in.spv", *args, "--output", "out.txt"], {"in.spv": spv},
+                           output="out.txt").decode("utf-8"))
 
 
 def top_level(text: str) -> list[str]:
@@ -48,6 +48,23 @@ def top_level(text: str) -> list[str]:
     if cur:
         chunks.append("\n".join(cur))
     return chunks
+
+
+#: an integer table SPIRV-Cross declares, named by its id: HLSL's static const, MSL's spvUnsafeArray
+_TABLE = re.compile(r"^(?:static const int|constant spvUnsafeArray<int, \d+>) (_\d+)\b[^=\n]*= [^{\n]*\{([^}]*)\}",
+                    re.M)
+
+
+def name_tables(text: str) -> str:
+    """The noise tables under their GLSL names again (glslang keeps no name
+    for a constant array; SPIRV-Cross calls it by its id), told by content."""
+    from matc.backends.glsl.library import int_tables
+    by_values = {values: name for name, values in int_tables().items()}
+    for ident, body in _TABLE.findall(text):
+        name = by_values.get(tuple(int(v) for v in body.replace(" ", "").split(",") if v))
+        if name is not None and not re.search(rf"\b{name}\b", text):
+            text = re.sub(rf"\b{ident}\b", name, text)
+    return text
 
 
 def _rename_scene_hlsl(text: str) -> str:
