@@ -1,0 +1,199 @@
+"""Shared by the shader-target tests: the checks each target's output gets
+from the tools themselves (glslang's GLSL and HLSL front ends, spirv-val,
+SPIRV-Cross), or a clean skip where a tool is not installed."""
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import pytest
+
+from matc.backends.shaders.tools import PACKAGES
+
+SPIRV_MAGIC = b"\x03\x02\x23\x07"
+_HLSL_TYPES = {"vec2": "float2", "vec3": "float3"}
+
+
+def need(*tools: str):
+    """Skip unless every one of ``tools`` is on PATH."""
+    for t in tools:
+        if shutil.which(t) is None:
+            pytest.skip(f"{t} is not installed (Debian: {PACKAGES[t]})")
+
+
+def _run(args, files: dict) -> tuple[int, str]:
+    with tempfile.TemporaryDirectory() as d:
+        for name, data in files.items():
+            (Path(d) / name).write_bytes(data if isinstance(data, bytes) else data.encode("utf-8"))
+        r = subprocess.run(args, cwd=d, capture_output=True, text=True)
+    return r.returncode, r.stdout + r.stderr
+
+
+def assert_spirv_valid(spv: bytes):
+    need("spirv-val")
+    assert spv[:4] == SPIRV_MAGIC, spv[:16]
+    rc, msg = _run(["spirv-val", "--target-env", "vulkan1.0", "m.spv"], {"m.spv": spv})
+    assert rc == 0, msg
+
+
+def assert_vulkan_glsl_ok(source: str, stage: str):
+    """glslangValidator -V (GLSL for Vulkan) accepts ``source`` and spirv-val its module."""
+    need("glslangValidator", "spirv-val")
+    with tempfile.TemporaryDirectory() as d:
+        (Path(d) / f"s.{stage}").write_text(source)
+        r = subprocess.run(["glslangValidator", "-V", "-S", stage, "-o", "s.spv", f"s.{stage}"], cwd=d,
+                           capture_output=True, text=True)
+        assert r.returncode == 0 and "WARNING" not in r.stdout, r.stdout + r.stderr
+        assert_spirv_valid((Path(d) / "s.spv").read_bytes())
+
+
+def hlsl_entry(function: dict) -> str:
+    """A fragment entry point calling the pasted function, for glslang's HLSL front end."""
+    params = function["parameters"]
+    args = ", ".join(f"{_HLSL_TYPES[p['type']]} {p['name']} : TEXCOORD{k}" for k, p in enumerate(params))
+    call = ", ".join(p["name"] for p in params)
+    return (f"\nfloat4 matc_check_main({args}) : SV_Target0\n{{\n"
+            f"    return float4({function['name']}({call}), 1.0);\n}}\n")
+
+
+def assert_hlsl_compiles(text: str, stage: str, entry: str = "main"):
+    """glslang's HLSL front end (glslangValidator -D -V) compiles ``text`` to
+    SPIR-V, which spirv-val accepts."""
+    need("glslangValidator", "spirv-val")
+    with tempfile.TemporaryDirectory() as d:
+        (Path(d) / "s.hlsl").write_text(text)
+        r = subprocess.run(["glslangValidator", "-D", "-V", "-S", stage, "-e", entry, "-o", "s.spv", "s.hlsl"],
+                           cwd=d, capture_output=True, text=True)
+        assert r.returncode == 0, (r.stdout + r.stderr)[-3000:]
+        assert_spirv_valid((Path(d) / "s.spv").read_bytes())
+
+
+def assert_msl_parses(text: str, function: dict | None):
+    """No Metal compiler runs on Linux: the MSL is checked for shape only.
+    Brackets balance outside comments, no SPIRV-Cross entry-point scaffolding
+    is left in the pasted form, and the function has its documented signature."""
+    code = re.sub(r"//[^\n]*|/\*.*?\*/", "", text, flags=re.S)
+    for o, c in ("{}", "()", "[]"):
+        depth = 0
+        for ch in code:
+            depth += (ch == o) - (ch == c)
+            assert depth >= 0, f"unbalanced {o}{c}"
+        assert depth == 0, f"unbalanced {o}{c}"
+    assert "#include <metal_stdlib>" in code and "using namespace metal;" in code
+    if function is None:
+        assert re.search(r"^(fragment|kernel) \w+ main0\(", code, re.M), "no entry point"
+        return
+    assert not re.search(r"\bmain0|matc_harness", code)
+    params = ", ".join(f"thread const {_HLSL_TYPES[p['type']]}& {p['name']}" for p in function["parameters"])
+    assert re.search(rf"^float3 {function['name']}\({re.escape(params)}[,)]", code, re.M), function["name"]
+
+
+def wgpu_device():
+    """A wgpu device with push constants ("immediates"), or a clean skip."""
+    try:
+        import wgpu
+    except ImportError:
+        pytest.skip("wgpu is not installed (pip install 'matc[wgpu]')")
+    try:
+        adapter = wgpu.gpu.request_adapter_sync(power_preference="high-performance")
+        if adapter is None or "immediates" not in adapter.features:
+            pytest.skip("no wgpu adapter with push constants (lavapipe: Debian mesa-vulkan-drivers)")
+        return adapter.request_device_sync(required_features=["immediates"],
+                                           required_limits={"max-immediate-size": 128})
+    except RuntimeError as e:
+        pytest.skip(f"no wgpu device: {e}")
+
+
+def scene_block_bytes(interface: dict) -> bytes:
+    """The std140 scene block filled with the interface's values, at its offsets."""
+    import struct
+    block = interface["vulkan"]["scene_block"]
+    data = bytearray(block["size"])
+    values = {u["name"]: u["value"] for u in interface["uniforms"]}
+    for m in block["members"]:
+        items = values[m["name"]] if m["array"] else [values[m["name"]]]
+        for k, item in enumerate(items):
+            off = m["offset"] + k * (m["stride"] or 0)
+            if m["type"] in ("int", "uint"):
+                struct.pack_into("<i", data, off, item)
+            else:
+                struct.pack_into(f"<{len(item)}f", data, off, *item)
+    return bytes(data)
+
+
+def points_resources(interface: dict, records) -> tuple[dict, bytes]:
+    """({(set, binding): (buffer kind, bytes or a size)}, push constants) of
+    matc's own points-form SPIR-V, as the interface lays them out."""
+    import struct
+    import numpy as np
+    n = records.shape[0]
+    res = {(1, 0): ("read-only-storage", np.ascontiguousarray(records, np.float32).tobytes()),
+           (1, 1): ("storage", n * 12)}
+    if interface["vulkan"]["scene_block"]:
+        res[(0, 0)] = ("uniform", scene_block_bytes(interface))
+    pushed = interface["points"]["push_constants"]["size"]
+    return res, struct.pack("<I", n).ljust(pushed, b"\0")
+
+
+def run_points_spirv(device, spv: bytes, interface: dict, records):
+    """The points form's SPIR-V on ``device``: (N, 3) float32 values of the
+    (N, stride) float32 surface ``records``, bound as the interface says
+    (scene block set 0 binding 0, points and values set 1, count pushed)."""
+    resources, pushed = points_resources(interface, records)
+    return run_compute(device, spv, resources, pushed, records.shape[0], interface["points"]["local_size"][0])
+
+
+def run_compute(device, spv: bytes, resources: dict, pushed: bytes, n: int, local: int):
+    """Dispatch ``spv``'s main over ``n`` points, ``local`` a work group, with
+    ``resources`` ({(set, binding): (kind, bytes or a size)}; the one "storage"
+    buffer is read back as (n, 3) float32) and ``pushed`` as push constants."""
+    import numpy as np
+    import wgpu
+    usage, stage = wgpu.BufferUsage, wgpu.ShaderStage.COMPUTE
+    kinds = {"uniform": usage.UNIFORM, "read-only-storage": usage.STORAGE, "storage": usage.STORAGE | usage.COPY_SRC}
+    module = device.create_shader_module(code=spv)
+    sets = max(k[0] for k in resources) + 1
+    layouts, entries, out = [[] for _ in range(sets)], [[] for _ in range(sets)], None
+    for (group, binding), (kind, data) in sorted(resources.items()):
+        if isinstance(data, int):
+            buf = out = device.create_buffer(size=max(16, data), usage=kinds[kind])
+        else:
+            buf = device.create_buffer_with_data(data=data, usage=kinds[kind])
+        layouts[group].append({"binding": binding, "visibility": stage, "buffer": {"type": kind}})
+        entries[group].append({"binding": binding, "resource": {"buffer": buf}})
+    bgls = [device.create_bind_group_layout(entries=e) for e in layouts]
+    pipeline = device.create_compute_pipeline(
+        layout=device.create_pipeline_layout(bind_group_layouts=bgls, immediate_size=len(pushed)),
+        compute={"module": module, "entry_point": "main"})
+    enc = device.create_command_encoder()
+    cp = enc.begin_compute_pass()
+    cp.set_pipeline(pipeline)
+    for k, (bgl, e) in enumerate(zip(bgls, entries)):
+        cp.set_bind_group(k, device.create_bind_group(layout=bgl, entries=e))
+    if pushed:
+        cp.set_immediates(0, pushed, 0, len(pushed))
+    cp.dispatch_workgroups(-(-n // local))
+    cp.end()
+    device.queue.submit([enc.finish()])
+    return np.frombuffer(device.queue.read_buffer(out), np.float32)[:n * 3].reshape(n, 3)
+
+
+def hlsl_points_spirv(text: str) -> tuple[bytes, dict]:
+    """The HLSL points form compiled back by glslang's HLSL front end, and
+    where its buffers landed (name -> (set, binding), SPIRV-Cross's reflection)."""
+    import json
+    need("glslangValidator", "spirv-val", "spirv-cross")
+    with tempfile.TemporaryDirectory() as d:
+        (Path(d) / "s.hlsl").write_text(text)
+        # HLSL's registers are per kind (t, u, b): shifted apart, as Vulkan has one binding space
+        r = subprocess.run(["glslangValidator", "-D", "-V", "-S", "comp", "-e", "main", "--shift-UBO-binding", "4",
+                            "--auto-map-bindings", "-o", "s.spv", "s.hlsl"], cwd=d, capture_output=True, text=True)
+        assert r.returncode == 0, (r.stdout + r.stderr)[-3000:]
+        spv = (Path(d) / "s.spv").read_bytes()
+        assert_spirv_valid(spv)
+        r = subprocess.run(["spirv-cross", "s.spv", "--reflect"], cwd=d, capture_output=True, text=True)
+    got = json.loads(r.stdout)
+    return spv, {b["name"]: (b["set"], b["binding"]) for b in got.get("ssbos", []) + got.get("ubos", [])}
