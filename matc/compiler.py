@@ -181,6 +181,7 @@ def _lint(jobs, kind, scene=None) -> tuple[list, list]:
     """(the scene's diagnostics, each job's diagnostics before suppressions
     and settings)."""
     from matc.passes import graph_findings
+    from matc.frontend import incremental
 
     common: list[Diagnostic] = []
     scene = _scene(scene, common)
@@ -192,7 +193,8 @@ def _lint(jobs, kind, scene=None) -> tuple[list, list]:
         diags = list(inp.diagnostics)
         for m in inp.materials:
             m = _apply_scene(m, scene, diags)
-            diags += graph_findings(m, context)
+            # kept with the material's lowering while a session is active (matc.frontend.incremental)
+            diags += incremental.findings(m, lambda m=m: graph_findings(m, context))
         out.append(dedupe(diags))
     return common, out
 

@@ -33,6 +33,7 @@ if "regex" not in sys.modules:
         del sys.modules["regex"]
 
 from lark import Lark, Token, Transformer
+from lark.lexer import LexerThread
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
 from lark.parsers.lalr_analysis import Shift
 
@@ -302,10 +303,24 @@ TABLE_OPTIONS = {"parser": "lalr", "lexer": "basic", "maybe_placeholders": True}
 TABLE_PATH = Path(__file__).with_name("lalr_table.json")
 
 
+class _Lines(LexerThread):
+    """Lark's lexer thread, with lines counted from ``first_line`` (set by
+    parse before each parse): a declaration parsed on its own gets the line
+    numbers it has in its file (matc.frontend.chunks)."""
+
+    first_line = 1
+
+    @classmethod
+    def from_text(cls, lexer, text):
+        thread = super().from_text(lexer, text)
+        thread.state.line_ctr.line = cls.first_line
+        return thread
+
+
 def _parser() -> Lark:
     global _PARSER
     if _PARSER is None:
-        kw = dict(transformer=_BUILDER, propagate_positions=False,
+        kw = dict(transformer=_BUILDER, propagate_positions=False, _plugins={"LexerThread": _Lines},
                   lexer_callbacks={"COMMENT": _keep_comment, **{t: _NESTING.watch for t in _WATCHED}})
         text = grammar_path().read_text(encoding="utf-8")
         _PARSER = _from_table(text, kw) or Lark(text, **TABLE_OPTIONS, **kw)
@@ -491,8 +506,9 @@ def _describe(tok: Token) -> str:
 
 def _tok_span(file: str, tok: Token, text: str) -> Span:
     if tok.type == "$END" or tok.line is None:
-        lines = text.split("\n")
-        return Span(file, len(lines), len(lines[-1]) + 1, len(lines), len(lines[-1]) + 2)
+        last = text.count("\n") + _Lines.first_line
+        end = len(text) - text.rfind("\n")
+        return Span(file, last, end, last, end + 1)
     return Span(file, tok.line, tok.column, tok.end_line, tok.end_column)
 
 
@@ -561,12 +577,14 @@ class _Recovery:
         return True  # Recovery 3: drop the token.
 
 
-def parse(text: str, file: str = "<input>") -> tuple[Optional[A.Module], list[Diagnostic]]:
+def parse(text: str, file: str = "<input>", first_line: int = 1) -> tuple[Optional[A.Module], list[Diagnostic]]:
     """Parse ``text``; returns the module (None if nothing could be recovered)
-    and the syntax diagnostics, in source order."""
+    and the syntax diagnostics, in source order.  ``first_line``: the line
+    the text starts at in its file (a declaration parsed on its own)."""
     diags: list[Diagnostic] = []
     comments: list[A.Comment] = []
     _BUILDER.file = file
+    _Lines.first_line = first_line
     on_error = _Recovery(text, file, diags)
 
     parser = _parser()
