@@ -1,11 +1,13 @@
 """The process that lints for the language server: ``python -m
 matc.lsp.lint_worker`` reads one JSON line per document text on standard
-input ({"text", "path"}) and answers one JSON line of its diagnostics.
+input and answers one JSON line of its diagnostics (see main).
 
-Linting in a process of its own is what lets the server cancel stale work
-(it kills the process: a parse cannot be stopped half way in a thread), lint
-two documents at once, and answer a hover or a shutdown meanwhile (the
-parser's state is per process, and a lint holds no lock the server needs).
+Linting in processes of their own is what lets the server lint two documents
+at once and answer a hover or a shutdown meanwhile (the parser's state is per
+process, and a lint holds no lock the server needs).  A process keeps what
+it analysed of each document, so stale work is stopped by a message, at the
+next declaration, not by killing the process (the server kills it only when
+it does not stop soon).
 """
 from __future__ import annotations
 
@@ -77,16 +79,48 @@ def _on_imports(diags, text: str, path: str) -> list:
 
 
 def main() -> None:
+    """Jobs, one JSON line each: {"id", "text", "path"} is answered with
+    {"id", "diagnostics"} (or {"id", "error"}, or {"id", "cancelled": true}
+    when {"cancel": id} came before it was done); {"forget": path} drops what
+    is kept of a closed document and is not answered.  What is kept between
+    jobs (matc.frontend.incremental.Session) makes a lint after an edit
+    re-parse and re-lint only what the edit touched."""
+    import queue
+    import threading
+    from matc.frontend.incremental import Cancelled, Session
     # replies on a handle of their own; anything printed by accident goes to standard error
     out = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
     sys.stdout = sys.stderr
-    for line in sys.stdin.buffer:
-        job = json.loads(line)
+    session, jobs, cancelled, running = Session(), queue.Queue(), set(), [None]
+
+    def read():     # a thread: a cancel must be seen while a lint runs
+        for line in sys.stdin.buffer:
+            job = json.loads(line)
+            if "cancel" in job:
+                cancelled.add(job["cancel"])
+                if running[0] == job["cancel"]:
+                    session.cancel()
+            else:
+                jobs.put(job)
+        jobs.put(None)
+    threading.Thread(target=read, daemon=True, name="matc-lint-read").start()
+    while (job := jobs.get()) is not None:
+        if "forget" in job:
+            session.forget(job["forget"])
+            continue
+        running[0] = job_id = job.get("id")
         try:
-            reply = {"diagnostics": [encode(d) for d in lint(job["text"], job["path"])]}
+            with session.active():
+                if job_id in cancelled:
+                    session.cancel()
+                reply = {"id": job_id, "diagnostics": [encode(d) for d in lint(job["text"], job["path"])]}
+        except Cancelled:
+            reply = {"id": job_id, "cancelled": True}
         except Exception as e:          # said to the server, which logs it; the process goes on
             import traceback
-            reply = {"error": f"{type(e).__name__}: {e}", "trace": traceback.format_exc()}
+            reply = {"id": job_id, "error": f"{type(e).__name__}: {e}", "trace": traceback.format_exc()}
+        running[0] = None
+        cancelled.discard(job_id)
         out.write(json.dumps(reply).encode() + b"\n")
         out.flush()
 

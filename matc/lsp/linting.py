@@ -1,33 +1,64 @@
 """The language server's lints, on processes of matc.lsp.lint_worker.
 
-One process lints one text at a time; a lint whose task is cancelled (a
-newer version came, the document closed) kills its process, so stale work
-stops at once instead of holding up the next lint.  Idle processes are kept
-for the next lint (a start costs an import of the compiler).
+One process lints one text at a time and keeps what it analysed of each
+document (matc.frontend.incremental), so a document goes back to the process
+that linted it last when that one is free.  A lint whose task is cancelled
+(a newer version came, the document closed) is told to stop; the process
+stops at its next declaration and is used again, or is killed when it does
+not stop within STOP_S.  Two documents lint at once on two processes, and
+the server answers meanwhile.
 """
 from __future__ import annotations
 
 import asyncio
+import itertools
 import json
 import logging
 import os
 import sys
+from typing import Optional
 
 from matc.lsp.lint_worker import decode
 
 log = logging.getLogger("matc.lsp")
 #: The longest reply line read from a lint process (113,000 findings are ~30 MB).
 _REPLY_LIMIT = 1 << 30
+#: Seconds a process told to stop may take before it is killed.
+STOP_S = 2.0
 
 
 class LintFailed(Exception):
     pass
 
 
+class _Worker:
+    """One lint process, and the lock held while it lints (or stops)."""
+
+    def __init__(self, proc):
+        self.proc, self.lock = proc, asyncio.Lock()
+        self.stopping: Optional[str] = None     # the path whose stopped lint it is finishing
+
+    def send(self, message: dict):
+        self.proc.stdin.write(json.dumps(message).encode() + b"\n")
+
+    async def reply(self, job_id) -> Optional[dict]:
+        """The reply to ``job_id`` (older ones, of stopped jobs, are passed over); None if the process ended."""
+        while True:
+            line = await self.proc.stdout.readline()
+            if not line:
+                return None
+            got = json.loads(line)
+            if got.get("id") == job_id:
+                return got
+
+
 class Linters:
     def __init__(self, size: int = 0):
-        self.slots = asyncio.Semaphore(size or max(2, os.cpu_count() or 2))
-        self.idle: list = []
+        self.size = size or max(2, os.cpu_count() or 2)
+        self.workers: list[_Worker] = []
+        self.last: dict[str, _Worker] = {}          # path -> the process that linted it last
+        self.ids = itertools.count(1)
+        self._stopping: set = set()                 # tasks that wait for a stopped job's end
 
     async def _start(self):
         return await asyncio.create_subprocess_exec(
@@ -36,43 +67,102 @@ class Linters:
 
     async def warm(self):
         """Start a process before the first lint needs one."""
-        if not self.idle:
+        if not self.workers:
             try:
-                self.idle.append(await self._start())
+                self.workers.append(_Worker(await self._start()))
             except OSError as e:
                 log.warning("no lint process (%s): lints run in the server", e)
+
+    async def _acquire(self, path: str) -> _Worker:
+        """A free process, the one that linted ``path`` last if it is free (or
+        only stopping a lint of it); a new one while there are fewer than size."""
+        mine = self.last.get(path)
+        free = [w for w in self.workers if not w.lock.locked()]
+        w = mine if mine is not None and (mine in free or mine.stopping == path) else None
+        if w is None and free:
+            w = free[0]
+        if w is None and len(self.workers) < self.size:
+            w = _Worker(await self._start())
+            self.workers.append(w)
+        if w is None:
+            w = mine or self.workers[0]
+        await w.lock.acquire()
+        return w
 
     async def lint(self, text: str, path: str, in_server) -> list:
         """matc lint's diagnostics of the text (matc.lsp.lint_worker.lint);
         ``in_server`` (an awaitable function of text and path) lints where no
         process can be started (a frozen interpreter, a sandbox)."""
-        async with self.slots:
-            try:
-                proc = self.idle.pop() if self.idle else await self._start()
-            except OSError:
-                return await in_server(text, path)
-            done = False
-            try:
-                proc.stdin.write(json.dumps({"text": text, "path": path}).encode() + b"\n")
-                await proc.stdin.drain()
-                line = await proc.stdout.readline()
-                done = bool(line)
-            finally:
-                if done:
-                    self.idle.append(proc)
-                else:               # cancelled, or the process died: it is not used again
-                    _kill(proc)
-        if not line:
-            raise LintFailed(f"the lint process ended (exit status {await proc.wait()})")
-        reply = json.loads(line)
+        try:
+            w = await self._acquire(path)
+        except OSError:
+            return await in_server(text, path)
+        job_id = next(self.ids)
+        handed_on = False
+        try:
+            self.last[path] = w
+            w.send({"id": job_id, "text": text, "path": path})
+            await w.proc.stdin.drain()
+            reply = await w.reply(job_id)
+        except asyncio.CancelledError:
+            handed_on = self._stop(w, job_id, path)
+            raise
+        except OSError:
+            reply = None
+        finally:
+            if not handed_on:
+                w.lock.release()
+        if reply is None:
+            self._drop(w)
+            raise LintFailed(f"the lint process ended (exit status {await w.proc.wait()})")
         if "error" in reply:
             raise LintFailed(reply.get("trace") or reply["error"])
         return [decode(d) for d in reply["diagnostics"]]
 
+    def _stop(self, w: _Worker, job_id, path: str) -> bool:
+        """Tell the process to stop the job; a task waits for it to (and
+        keeps the lock meanwhile).  False where the process is gone."""
+        try:
+            w.send({"cancel": job_id})
+        except (OSError, RuntimeError):
+            self._drop(w)
+            return False
+        w.stopping = path
+
+        async def wait():
+            try:
+                if await asyncio.wait_for(w.reply(job_id), STOP_S) is None:
+                    self._drop(w)
+            except (asyncio.TimeoutError, OSError, ValueError):
+                self._drop(w)
+            finally:
+                w.stopping = None
+                w.lock.release()
+        task = asyncio.get_running_loop().create_task(wait())
+        self._stopping.add(task)
+        task.add_done_callback(self._stopping.discard)
+        return True
+
+    def _drop(self, w: _Worker):
+        if w in self.workers:
+            self.workers.remove(w)
+        for path in [p for p, x in self.last.items() if x is w]:
+            del self.last[path]
+        _kill(w.proc)
+
+    def forget(self, path: str):
+        """The document closed: its process drops what it kept of it."""
+        w = self.last.pop(path, None)
+        if w is not None:
+            try:
+                w.send({"forget": path})
+            except (OSError, RuntimeError):
+                pass
+
     def close(self):
-        for proc in self.idle:
-            _kill(proc)
-        self.idle.clear()
+        for w in self.workers:
+            _kill(w.proc)
+        self.workers.clear()
 
 
 def _kill(proc):

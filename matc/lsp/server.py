@@ -256,6 +256,7 @@ async def did_close(ls: MatcServer, params: T.DidCloseTextDocumentParams):
     if task is not None:
         task.cancel()
     ls.states.pop(uri, None)
+    ls.linters.forget(doc_path(uri))
     ls.text_document_publish_diagnostics(T.PublishDiagnosticsParams(uri, []))
 
 
