@@ -75,7 +75,7 @@ def key(diags):
 
 
 def big(n: int) -> str:
-    return "fn tint(x, c) = x * c\n\n" + "".join(
+    return "fn tint(x, c) = x * c\nfn spare(x) = x + 1\n\n" + "".join(
         f"material m{i} {{\n    a = tint(light(direct_and_ambient), rgb(0.{i % 10}, 0.5, 0.5))\n"
         f"    unused{i} = 1\n    output color(front: a * 3)\n}}\n\n" for i in range(n))
 
@@ -95,6 +95,11 @@ def test_an_edit_relints_only_the_material_it_touched_and_moves_the_others(tmp_p
     assert key(got) == key(lsp_lint(edited, path))
     assert [d.span.line for d in got if "unused29" in d.message] == [edited.split("\n").index("    unused29 = 1") + 1]
     assert any(" at " in d.message and "W410" == d.code for d in got)      # "blender at L:C" moved too
+    # a function no material names changed: nothing is lowered again
+    edited = edited.replace("x + 1", "x + 2")
+    with s.active():
+        got = lsp_lint(edited, path)
+    assert s.lowered == 31 and key(got) == key(lsp_lint(edited, path))
     # a function changed: every material that may call it is lowered again
     with s.active():
         got = lsp_lint(edited.replace("x * c", "x * c * 2"), path)

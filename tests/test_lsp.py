@@ -234,6 +234,52 @@ async def test_random_edits_leave_the_server_with_the_clients_text(client, workd
     assert (edits[0].new_text if edits else text) == format_source(text, str(path))
 
 
+#: Edits of the random-edit fuzz below: MATC_LSP_FUZZ_EDITS=2000 for a longer run by hand.
+FUZZ_EDITS = int(os.environ.get("MATC_LSP_FUZZ_EDITS", "36"))
+
+
+async def test_random_edits_anywhere_give_matc_lints_of_the_clients_text(client, workdir):
+    """Inserts and deletes at random UTF-16 positions of a file of several
+    materials (code, not only comments: declarations break and mend, lines
+    come and go, astral characters split nothing): every few edits the
+    published diagnostics are matc lint's of the client's text, and so the
+    server's kept declarations (matc.frontend.incremental) are never stale."""
+    import random
+    rng = random.Random(2025)
+    path, doc = workdir / "fuzz_any.mat", uri(workdir / "fuzz_any.mat")
+    text = "fn tint(x, c) = x * c\n\n" + "".join(
+        f"material q{i} {{\n    # 😀 {i}\n    a = tint(light(direct), rgb(0.{i}, 0.5, 0.5))\n"
+        f"    b = a * 3\n    output color(front: b)\n}}\n\n" for i in range(6))
+    await open_doc(client, path, text)
+    pieces = ["", "x", "😀", "𝄞", "\n", "\n\n", "}", "{", "(", ")", " ", "1", ",", "material m {", "nope",
+              "\nfn g(y) = y\n", "# c", "a"]
+    version = 1
+    for version in range(2, FUZZ_EDITS + 2):
+        i = rng.randint(0, len(text))          # a code point: 😀 is two UTF-16 units, never split
+        j = min(len(text), i + rng.choice([0, 0, 1, 2, 5]))
+        new = rng.choice(pieces)
+        start, end = _position(text, i), _position(text, j)
+        edit(client, doc, version, start, end, new)
+        text = text[:i] + new + text[j:]
+        if version % 6 == 0:
+            got = await diagnostics(client, doc, version)
+            assert [(d.code, d.message, d.range.start.line, d.range.start.character) for d in got] == \
+                _lint_utf16(text, path), (version, text)
+
+
+def _position(text: str, i: int) -> tuple[int, int]:
+    """The (line, UTF-16 character) of the string index ``i``."""
+    line = text.count("\n", 0, i)
+    start = text.rfind("\n", 0, i) + 1
+    return line, len(text[start:i].encode("utf-16-le")) // 2
+
+
+def _lint_utf16(text: str, path: Path):
+    lines = text.split("\n")
+    return [(d.code, d.message, d.span.line - 1, len(lines[d.span.line - 1][:d.span.col - 1].encode("utf-16-le")) // 2)
+            for d in matc.lint(matc.Source(text, str(path))).diagnostics][:1000]
+
+
 async def test_only_the_newest_version_is_published(client, workdir):
     path = workdir / "fast.mat"
     doc = uri(path)

@@ -55,8 +55,8 @@ def chunk_starts(text: str) -> list[int]:
 
 
 class ChunkCache:
-    """Chunk parses of the last two parses of each path (an undo finds its
-    text again), so that memory stays about twice the open documents."""
+    """The chunks the last parse of each path used (while a parse runs, those
+    of the one before too), so that memory stays about that of the open documents."""
 
     def __init__(self):
         self._now: dict[str, dict] = {}
@@ -68,8 +68,12 @@ class ChunkCache:
         self._before[path] = {**self._before.get(path, {}), **self._now.get(path, {})}
         self._now[path] = {}
 
-    def end(self, path: str):
-        self._before.pop(path, None)
+    def end(self, path: str, finished: bool = True):
+        """The parse is over: what it did not use is dropped, unless it was
+        stopped half way (matc.frontend.incremental.Cancelled)."""
+        before = self._before.pop(path, {})
+        if not finished:
+            self._now[path] = {**before, **self._now.get(path, {})}
 
     def piece(self, path: str, line: int, text: str) -> Piece:
         """The parse of ``text``, which starts at ``line``: kept, moved from
@@ -104,10 +108,12 @@ def parse_chunked(text: str, path: str, cache: ChunkCache) -> tuple[Optional[A.M
     for k in range(1, len(starts)):
         lines.append(lines[-1] + text.count("\n", starts[k - 1], starts[k]))
     cache.begin(path)
+    finished = False
     try:
         pieces = _pieces(text, path, cache, bounds, lines)
+        finished = True
     finally:
-        cache.end(path)
+        cache.end(path, finished)
     if pieces is None:
         return parse(text, path)
     items, comments, diags = [], [], []

@@ -158,9 +158,13 @@ def _shape(e, out: list):
     return out
 
 
-def _format(text: str, path: str) -> str:
+def _format(text: str, path: str, chunks=None) -> str:
     from matc.frontend.parser import parse
-    module, diags = parse(text, path)
+    from matc.frontend.chunks import parse_chunked
+
+    def parsed(t: str, cache):
+        return parse(t, path) if cache is None else parse_chunked(t, path, cache)
+    module, diags = parsed(text, chunks and chunks[0])
     if diags or module is None:
         raise MatcError(diags or [diag("E100", f"{path} cannot be parsed")])
     try:
@@ -173,7 +177,7 @@ def _format(text: str, path: str) -> str:
         # parser's contextual lexer splits what the plain lexer reads as one token).
         raise MatcError([diag("E901", f"matc fmt cannot lay out {path}: its tokens are ambiguous "
                                       "(is a keyword run together with a name?); the file is left as it is")])
-    module2, diags2 = parse(result, path)
+    module2, diags2 = parsed(result, chunks and chunks[1])
     same = (not diags2 and module2 is not None
             and _shape(module.items, []) == _shape(module2.items, [])
             and sorted(c.text.rstrip() for c in module.comments) == sorted(c.text for c in module2.comments))
@@ -183,9 +187,11 @@ def _format(text: str, path: str) -> str:
     return result
 
 
-def format_source(text: str, path: str = "<input>") -> str:
+def format_source(text: str, path: str = "<input>", chunks=None) -> str:
     """``text`` in the canonical layout.  Raises MatcError (with the syntax
-    diagnostics) when it does not parse: fmt never guesses."""
+    diagnostics) when it does not parse: fmt never guesses.  ``chunks``: two
+    matc.frontend.chunks.ChunkCache, for the text and for the result (an
+    editor's document formatted again after an edit re-parses only what changed)."""
     from matc.system.deep import run_deep
     text = text.replace("\r\n", "\n")
-    return run_deep(_format, text, path)
+    return run_deep(_format, text, path, chunks)

@@ -26,6 +26,7 @@ import re
 from dataclasses import dataclass
 from typing import Optional
 
+from matc.frontend import ast as A
 from matc.frontend.chunks import ChunkCache, moved as moved_spans, parse_chunked
 from matc.frontend.parser import parse
 
@@ -139,6 +140,54 @@ def lower_material(item, path: str, key, diags: list, scope, run):
 def findings(material, compute) -> list:
     s = _ACTIVE.get()
     return compute() if s is None else s.findings(material, compute)
+
+
+_WORD = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def material_keys(text: str, module, imported: list, approx_error):
+    """What an earlier lowering of a material is kept by (Session.lower), as
+    a function of the material, or None without a Session: the material's
+    lines, and what it can depend on beside them: the text and lines of the
+    file's functions it names (and those they name), every function's name
+    (a misspelt call is told the closest), the imports and the files they
+    read (size and change time: matc.frontend.loader reads them again), the
+    target error."""
+    if _ACTIVE.get() is None:
+        return None
+    starts, i = [0], text.find("\n")
+    while i >= 0:
+        starts.append(i + 1)
+        i = text.find("\n", i + 1)
+
+    def lines(item) -> str:
+        a, b = item.span.line - 1, item.span.end_line
+        return text[starts[a]:starts[b] if b < len(starts) else len(text)]
+    fns: dict[str, list] = {}
+    for item in module.items:
+        if isinstance(item, A.FnDecl):
+            fns.setdefault(item.name, []).append((lines(item), item.span.line))
+    around = (approx_error, tuple(sorted(fns)), tuple((lines(i), i.span.line) for i in module.items
+                                                      if isinstance(i, A.ImportDecl)),
+              tuple(file_stamp(v) for v in imported))
+
+    def key(item):
+        own = lines(item)
+        return own, around, tuple((name, tuple(fns[name])) for name in _named(own, fns))
+    return key
+
+
+def _named(text: str, fns: dict) -> list:
+    """The file's functions that ``text`` names, and those that they name, sorted."""
+    todo = [w for w in set(_WORD.findall(text)) if w in fns]
+    seen = set(todo)
+    while todo:
+        for body, _ in fns[todo.pop()]:
+            for w in set(_WORD.findall(body)):
+                if w in fns and w not in seen:
+                    seen.add(w)
+                    todo.append(w)
+    return sorted(seen)
 
 
 def current() -> Optional[Session]:

@@ -123,7 +123,8 @@ def load_source(text: str, path: str, import_path: Sequence[str] = (),
     graph.visited.add(top)
     imports = _collect_imports(module, path, top, scope, diags, graph)
     _define_fns(module, scope, diags, origin="")
-    keys = _reuse_keys(text, module, graph, top, approx_error) if range_context is None else None
+    keys = incremental.material_keys(text, module, sorted(graph.visited - {top}), approx_error) \
+        if range_context is None else None
     materials = []
     seen: dict[str, A.MaterialDecl] = {}
     for item in module.items:
@@ -144,26 +145,6 @@ def load_source(text: str, path: str, import_path: Sequence[str] = (),
         if key != top and not graph.closure(key) & scope.used_imports:
             diags.append(diag("W408", f"nothing from \"{display(item.path)}\" is used", item.span))
     return Loaded(module, materials, dedupe(diags), tuple(sorted(graph.visited - {top})))
-
-
-def _reuse_keys(text: str, module, graph: _Imports, top: str, approx_error):
-    """What an earlier lowering of a material is kept by (matc.frontend.incremental):
-    its lines' text, and all a material can depend on beside it: the
-    file's functions and imports (their text and lines), the files they
-    read (size and change time) and the target error.  None without a Session."""
-    if incremental.current() is None:
-        return None
-    starts, i = [0], text.find("\n")
-    while i >= 0:
-        starts.append(i + 1)
-        i = text.find("\n", i + 1)
-
-    def lines(item) -> str:
-        a, b = item.span.line - 1, item.span.end_line
-        return text[starts[a]:starts[b] if b < len(starts) else len(text)]
-    around = (approx_error, tuple((lines(i), i.span.line) for i in module.items if not isinstance(i, A.MaterialDecl)),
-              tuple(incremental.file_stamp(v) for v in sorted(graph.visited - {top})))
-    return lambda item: (lines(item), around)
 
 
 def _collect_imports(module, path, key, scope, diags, graph: _Imports) -> list:

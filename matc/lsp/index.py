@@ -17,6 +17,7 @@ from typing import Optional
 
 from matc.frontend import ast as A
 from matc.frontend.loader import resolve_import
+from matc.frontend.chunks import ChunkCache, parse_chunked
 from matc.frontend.parser import parse
 from matc.project.config import import_path_for
 from matc.ir.fragments import Span
@@ -124,6 +125,12 @@ class _Imported:
 
 
 IMPORTED = _Imported()
+#: The open documents' declarations as last parsed: an edit re-parses the one
+#: it touched (matc.frontend.chunks).  Used on the server's one worker thread;
+#: the server forgets a document when it closes.
+DOCUMENTS = ChunkCache()
+#: The same for the documents as formatted (matc.frontend.format checks its result by parsing it).
+FORMATTED = ChunkCache()
 
 
 def _imported_functions(module: A.Module, path: str, out: dict, seen: set):
@@ -144,9 +151,10 @@ def _imported_functions(module: A.Module, path: str, out: dict, seen: set):
                 out[fn.name] = Symbol(FUNCTION, fn.name, fn.name_span, fn)
 
 
-def build_index(text: str, path: str) -> Index:
-    """The index of one file's text (``path`` names it and places its imports)."""
-    module, _ = parse(text, path)
+def build_index(text: str, path: str, open_document: bool = False) -> Index:
+    """The index of one file's text (``path`` names it and places its
+    imports; ``open_document``: its declarations are kept in DOCUMENTS)."""
+    module, _ = parse_chunked(text, path, DOCUMENTS) if open_document else parse(text, path)
     index = Index(path, module)
     if module is None:
         return index

@@ -32,7 +32,7 @@ from matc.version import __version__
 from matc.diagnostics import MatcError, Severity
 from matc.project.fixes import fixes_for, line_starts
 from matc.lsp import features as F
-from matc.lsp.index import build_index
+from matc.lsp.index import DOCUMENTS, FORMATTED, build_index
 from matc.lsp.linting import Linters
 from matc.lsp.lint_worker import lint as lint_in_server
 
@@ -67,8 +67,9 @@ def _over_the_limit(text: str, path: str) -> bool:
 class State:
     """What the server knows of one open document, for one version."""
 
-    def __init__(self, version, text: str, path: str):
+    def __init__(self, version, text: str, path: str, whole: bool = True):
         self.version, self.text, self.path = version, text, path
+        self.whole = whole                  # False: a material's text alone (MatcServer.focused)
         self.lines = F.Lines(text)
         self.diagnostics: list = []         # matc's, as last published
         self.diagnostics_of = None          # the version they are of
@@ -79,8 +80,13 @@ class State:
     @property
     def index(self):
         if self._index is None:
-            self._index = build_index(self.text, self.path)
+            self._index = build_index(self.text, self.path, self.kept)
         return self._index
+
+    @property
+    def kept(self) -> bool:
+        """Whether its declarations' parses are kept (an open document's whole text)."""
+        return self.whole and self.version is not None
 
     @property
     def loaded(self):
@@ -138,7 +144,7 @@ class MatcServer(LanguageServer):
         if text is None:
             return st
         key = (st.path, text)           # the path says where its imports are
-        got = self.focus_cache.pop(key, None) or State(st.version, text, st.path)
+        got = self.focus_cache.pop(key, None) or State(st.version, text, st.path, whole=False)
         got.diagnostics, got.diagnostics_of, got.version = st.diagnostics, st.diagnostics_of, st.version
         self.focus_cache[key] = got
         while len(self.focus_cache) > FOCUSED:
@@ -257,6 +263,8 @@ async def did_close(ls: MatcServer, params: T.DidCloseTextDocumentParams):
         task.cancel()
     ls.states.pop(uri, None)
     ls.linters.forget(doc_path(uri))
+    for cache in (DOCUMENTS, FORMATTED):
+        ls.worker.submit(cache.forget, doc_path(uri))     # on the thread that uses them
     ls.text_document_publish_diagnostics(T.PublishDiagnosticsParams(uri, []))
 
 
@@ -404,7 +412,7 @@ async def formatting(ls: MatcServer, params: T.DocumentFormattingParams):
         if st is None:
             return None
         try:
-            new = format_source(st.text, st.path)
+            new = format_source(st.text, st.path, (DOCUMENTS, FORMATTED) if st.kept else None)
         except MatcError:           # syntax errors: matc fmt leaves such a file as it is
             return None
         if new == st.text:
