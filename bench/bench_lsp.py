@@ -2,7 +2,10 @@
 .mat file and a 3 MB VML file (a real server over stdio; the time includes
 the server's debounce, matc.lsp.server.DEBOUNCE_S); and, on the .mat file,
 medians of ROUNDS rounds of: diagnostics after didOpen, after a one-character
-edit in the last material, a hover right after that edit, and formatting.
+edit in the last material, a hover right after that edit, formatting, and
+diagnostics after a new line near the top (every material below moves); and
+a 1 MB file with 10,000 findings: its diagnostics after didOpen, and how long
+hovers in another document take meanwhile.
 
     python bench/bench_lsp.py [--mat-only] [ROOT ...]
 
@@ -119,7 +122,52 @@ async def mat_round(client, directory: Path, text: str, r: int, times: dict[str,
     times["edit"].append(stamps[2] - start)
     times["formatting"].append(await request_time(lambda: client.text_document_formatting_async(
         T.DocumentFormattingParams(T.TextDocumentIdentifier(uri), T.FormattingOptions(4, True)))))
+    arrived[3] = asyncio.Event()
+    start = time.perf_counter()
+    client.text_document_did_change(T.DidChangeTextDocumentParams(
+        T.VersionedTextDocumentIdentifier(version=3, uri=uri),
+        [T.TextDocumentContentChangePartial(range=T.Range(T.Position(3, 0), T.Position(3, 0)), text="\n")]))
+    await asyncio.wait_for(arrived[3].wait(), 600)
+    times["newline"].append(stamps[3] - start)
     client.text_document_did_close(T.DidCloseTextDocumentParams(T.TextDocumentIdentifier(uri)))
+
+
+def many_findings(size: int) -> str:
+    """About ``size`` bytes of materials with one finding each (an undefined name), ~100 bytes apiece."""
+    out, n = [], 0
+    while sum(map(len, out)) < size:
+        out.append(f"material m{n} {{\n    base = rgb(0.5, 0.25, 0.125)\n    output color(front: base * nope{n})\n}}\n")
+        n += 1
+    return "".join(out)
+
+
+async def findings_round(client, directory: Path):
+    """didOpen of a 1 MB file with 10,000 findings: when its diagnostics
+    come, and the hovers of another document answered meanwhile."""
+    text = many_findings(1 << 20)
+    big, small = directory / "findings.mat", directory / "small.mat"
+    big_uri, small_uri = from_fs_path(str(big)), from_fs_path(str(small))
+    arrived = asyncio.Event()
+
+    def on_diags(params):
+        if params.uri == big_uri:
+            arrived.set()
+    client.protocol.fm.features[T.TEXT_DOCUMENT_PUBLISH_DIAGNOSTICS] = on_diags
+    client.text_document_did_open(T.DidOpenTextDocumentParams(T.TextDocumentItem(
+        small_uri, "matc", 1, "material s {\n    a = rgb(1, 0, 0)\n    output color(front: a)\n}\n")))
+    start = time.perf_counter()
+    client.text_document_did_open(T.DidOpenTextDocumentParams(T.TextDocumentItem(big_uri, "matc", 1, text)))
+    hovers = []
+    while not arrived.is_set():
+        hovers.append(await request_time(lambda: client.text_document_hover_async(T.HoverParams(
+            T.TextDocumentIdentifier(small_uri), T.Position(1, 4)))))
+        await asyncio.sleep(0.2)
+    took = time.perf_counter() - start
+    print(f"{big.name}: {len(text) / 2**20:.1f} MiB, {text.count('material')} findings: diagnostics {took * 1000:.0f} ms "
+          f"after didOpen; {len(hovers)} hovers of another document meanwhile, median "
+          f"{statistics.median(hovers) * 1000:.0f} ms, max {max(hovers) * 1000:.0f} ms")
+    for uri in (big_uri, small_uri):
+        client.text_document_did_close(T.DidCloseTextDocumentParams(T.TextDocumentIdentifier(uri)))
 
 
 async def server_for(root: Path):
@@ -134,7 +182,7 @@ async def main(roots: list[Path], mat_only: bool):
     text = big_mat(5000)
     with tempfile.TemporaryDirectory() as d:
         clients = [await server_for(root) for root in roots]
-        times = [{"didOpen": [], "edit": [], "hover": [], "formatting": []} for _ in roots]
+        times = [{"didOpen": [], "edit": [], "hover": [], "formatting": [], "newline": []} for _ in roots]
         for r in range(ROUNDS):         # the trees' rounds interleaved: a change of load falls on all
             for k, client in enumerate(clients):
                 await mat_round(client, Path(d), text, r * len(roots) + k, times[k])
@@ -149,6 +197,7 @@ async def main(roots: list[Path], mat_only: bool):
         if mat_only:
             return
         client = await server_for(roots[-1])
+        await findings_round(client, Path(d))
         mat, vml = Path(d) / "big.mat", Path(d) / "big.vml"
         for path, text, line, edit in ((mat, text, 2, "# an edit\n"),
                                        (vml, big_vml(3 << 20), 1, "<!-- an edit -->\n")):

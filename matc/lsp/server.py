@@ -36,8 +36,10 @@ from matc.lsp.index import DOCUMENTS, FORMATTED, build_index
 from matc.lsp.linting import Linters
 from matc.lsp.lint_worker import lint as lint_in_server
 
-#: Seconds between the last edit and the lint it starts.
-DEBOUNCE_S = 0.15
+#: Seconds between the last edit and the lint it starts: short, since a lint
+#: after an edit re-lints only what the edit touched and a stale one stops at
+#: its next declaration (matc.lsp.linting).
+DEBOUNCE_S = 0.05
 #: The most diagnostics published for one document (then one "and N more").
 MAX_PUBLISHED = 1000
 #: How many one-material states hovers keep (MatcServer.focused).
