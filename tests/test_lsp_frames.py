@@ -177,6 +177,19 @@ def diagnostics_of(server, uri: str, version=None) -> list:
             return p["diagnostics"]
 
 
+def _lint_processes(pid: int) -> set:
+    """The process ids of the server's lint processes."""
+    out = set()
+    for proc in Path("/proc").glob("[0-9]*"):
+        try:
+            ppid = int((proc / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            if ppid == pid and b"lint_worker" in (proc / "cmdline").read_bytes():
+                out.add(int(proc.name))
+        except (OSError, ValueError, IndexError):
+            continue
+    return out
+
+
 def _busy_lint_processes(pid: int) -> int:
     """The server's lint processes with a thread running (not all waiting for work)."""
     count = 0
@@ -194,7 +207,7 @@ def _busy_lint_processes(pid: int) -> int:
 
 def _wait_until_idle(pid: int):
     import time
-    deadline = time.monotonic() + 10
+    deadline = time.monotonic() + 30     # a stop takes a declaration; the lint it stops, minutes
     while _busy_lint_processes(pid) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert _busy_lint_processes(pid) == 0          # the stale lint was stopped, not left to finish
@@ -223,12 +236,14 @@ def test_a_long_lint_holds_up_no_other_document_and_closing_cancels_it(server, t
     assert "result" in server.response(20)
     assert time.monotonic() - start < 20          # neither waited for the big document's lint
     assert _busy_lint_processes(server.proc.pid) == 1
-    # a newer version of the big document: its stale lint is killed, the new text linted at once
+    processes = _lint_processes(server.proc.pid)
+    # a newer version of the big document: its stale lint stops at once, the new text is linted
     server.send(frame({"jsonrpc": "2.0", "method": "textDocument/didChange", "params": {
         "textDocument": {"uri": big, "version": 2},
         "contentChanges": [{"text": "material b { output color(front: rgb(1, 0, 0)) }\n"}]}}))
     assert diagnostics_of(server, big, 2) == []
     _wait_until_idle(server.proc.pid)
+    assert _lint_processes(server.proc.pid) == processes    # told to stop, not killed: what it kept survives
     server.send(opened((tmp_path / "big2.mat").as_uri(), undefined_names(100_000)))
     server.send(frame({"jsonrpc": "2.0", "method": "textDocument/didClose", "params": {
         "textDocument": {"uri": (tmp_path / "big2.mat").as_uri()}}}))
@@ -267,3 +282,21 @@ def test_where_no_lint_process_starts_the_server_lints_itself():
         text = "material s { output color(front: nowhere) }\n"
         return await linters.lint(text, "s.mat", lambda t, p: asyncio.to_thread(lint, t, p))
     assert [d.code for d in asyncio.run(run())] == ["E104"]
+
+
+@pytest.mark.parametrize("last", [b'{"id": 1, "text": "material', b""])
+def test_a_lint_process_ends_when_the_server_does(last):
+    """Its input closed, even in the middle of a job's line or of a long lint,
+    the process ends at once (it used to wait for ever on a line cut short)."""
+    import sys
+    import time
+    proc = cli_support.start(program=(sys.executable, "-m", "matc.lsp.lint_worker"), stdin=subprocess.PIPE,
+                             stdout=subprocess.DEVNULL)
+    job = {"id": 0, "text": undefined_names(100_000), "path": "/nowhere/big.mat"}
+    proc.stdin.write(json.dumps(job).encode() + b"\n" + last)
+    time.sleep(1)               # the long lint has begun
+    proc.stdin.close()
+    try:
+        assert proc.wait(timeout=30) == 0
+    finally:
+        proc.kill()

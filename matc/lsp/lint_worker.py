@@ -94,16 +94,23 @@ def main() -> None:
     session, jobs, cancelled, running = Session(), queue.Queue(), set(), [None]
 
     def read():     # a thread: a cancel must be seen while a lint runs
-        for line in sys.stdin.buffer:
-            job = json.loads(line)
-            if "cancel" in job:
-                cancelled.add(job["cancel"])
-                if running[0] == job["cancel"]:
-                    session.cancel()
-            else:
-                jobs.put(job)
-        jobs.put(None)
-    threading.Thread(target=read, daemon=True, name="matc-lint-read").start()
+        try:
+            for line in sys.stdin.buffer:
+                try:
+                    job = json.loads(line)
+                except ValueError:      # a line cut short: the server ended while it wrote
+                    break
+                if "cancel" in job:
+                    cancelled.add(job["cancel"])
+                    if running[0] == job["cancel"]:
+                        session.cancel()
+                else:
+                    jobs.put(job)
+        finally:    # the server is gone: the lint running is for no one, and the process ends
+            session.cancel()
+            jobs.put(None)
+    reading = threading.Thread(target=read, daemon=True, name="matc-lint-read")
+    reading.start()
     while (job := jobs.get()) is not None:
         if "forget" in job:
             session.forget(job["forget"])
@@ -111,7 +118,7 @@ def main() -> None:
         running[0] = job_id = job.get("id")
         try:
             with session.active():
-                if job_id in cancelled:
+                if job_id in cancelled or not reading.is_alive():
                     session.cancel()
                 reply = {"id": job_id, "diagnostics": [encode(d) for d in lint(job["text"], job["path"])]}
         except Cancelled:
@@ -121,8 +128,11 @@ def main() -> None:
             reply = {"id": job_id, "error": f"{type(e).__name__}: {e}", "trace": traceback.format_exc()}
         running[0] = None
         cancelled.discard(job_id)
-        out.write(json.dumps(reply).encode() + b"\n")
-        out.flush()
+        try:
+            out.write(json.dumps(reply).encode() + b"\n")
+            out.flush()
+        except OSError:         # the server is gone
+            break
 
 
 if __name__ == "__main__":
