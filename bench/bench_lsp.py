@@ -172,7 +172,9 @@ async def findings_round(client, directory: Path):
 
 async def server_for(root: Path):
     client = make_test_lsp_client()
-    await client.start_io(sys.executable, "-m", "matc", "lsp", env={**os.environ, "PYTHONPATH": str(root)})
+    # run from the tree itself: `python -m` puts the working directory before
+    # PYTHONPATH, so a server started from another checkout would run that one's code
+    await client.start_io(sys.executable, "-m", "matc", "lsp", env={**os.environ, "PYTHONPATH": str(root)}, cwd=str(root))
     await client.initialize_session(T.InitializeParams(capabilities=T.ClientCapabilities()))
     await asyncio.sleep(2)          # the server started (and its lint process, where it has one)
     return client

@@ -146,6 +146,7 @@ async def test_hover(client, workdir):
     assert "constant value: `rgb(1.0, 0.5, 2.0)`" in hov.contents.value
     hov = await client.text_document_hover_async(T.HoverParams(**at(noise_line, 4, doc)))
     assert "`map_u`" in hov.contents.value and "`map_v`" in hov.contents.value
+    assert "proven range: `[0, 1]`" in hov.contents.value     # perlin's, what the range analysis proves
     hov = await client.text_document_hover_async(T.HoverParams(**at(falloff, 12, doc)))
     assert "fn tint(x, c)" in hov.contents.value and "lib.mat" in hov.contents.value
     out = lines.index("    output color(front: lit * k, back: lit)")
@@ -153,6 +154,24 @@ async def test_hover(client, workdir):
     assert "output `color`" in hov.contents.value and "`back`" in hov.contents.value
     hov = await client.text_document_hover_async(T.HoverParams(**at(noise_line, 15, doc)))
     assert "noise value 0" in hov.contents.value            # an enum word
+
+
+async def test_inlay_hints_give_each_binding_its_proven_range(client, workdir):
+    path = workdir / "hints.mat"
+    text = MAIN + "\nmaterial second {\n    half = rgb(0.5, 0.25, 1) * light(direct)\n    output color(front: half)\n}\n"
+    await open_doc(client, path, text)
+    lines = text.split("\n")
+    got = await client.text_document_inlay_hint_async(T.InlayHintParams(
+        T.TextDocumentIdentifier(uri(path)), T.Range(T.Position(0, 0), T.Position(len(lines), 0))))
+    hints = {(h.position.line, h.position.character): h.label for h in got}
+    n_line = next(i for i, s in enumerate(lines) if s.startswith("    n = noise("))
+    half = next(i for i, s in enumerate(lines) if s.startswith("    half ="))
+    assert hints[(n_line, 5)] == ": [0, 1]"
+    assert hints[(half, 8)] == ": ([0, 0.4], [0, 0.2], [0, 0.8])"     # direct light is at most 0.8 by default
+    # a range of lines: the hints there only
+    got = await client.text_document_inlay_hint_async(T.InlayHintParams(
+        T.TextDocumentIdentifier(uri(path)), T.Range(T.Position(half, 0), T.Position(half + 1, 0))))
+    assert [(h.position.line, h.label) for h in got] == [(half, ": ([0, 0.4], [0, 0.2], [0, 0.8])")]
 
 
 async def test_hover_at_an_error_shows_it_and_what_was_meant(client, workdir):

@@ -182,6 +182,10 @@ def binding_facts(loaded, material: str, name: str) -> list[str]:
     value = known_constants(m).get(b.fragment)
     if value is not None:
         out.append(f"constant value: `{_fmt_triple(value)}`")
+    else:
+        from matc.passes.ranges import range_of
+        r = range_of(m.fragments, b.fragment)
+        out.append(f"proven range: `{r}` (every bake)" if r.bounded else "proven range: none (unbounded)")
     layers, bitmaps = [], []
     for fid in sorted(reachable(successors(m), [b.fragment])):
         f = m.fragments.get(fid)

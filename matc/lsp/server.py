@@ -405,6 +405,19 @@ async def folding_range(ls: MatcServer, params: T.FoldingRangeParams):
     return await ls.on_worker(work)
 
 
+@server.feature(T.TEXT_DOCUMENT_INLAY_HINT, T.InlayHintOptions(resolve_provider=False))
+@guarded("inlayHint")
+async def inlay_hint(ls: MatcServer, params: T.InlayHintParams):
+    def work():
+        from matc.lsp.hints import inlay_hints
+        st = _source_state(ls, params.text_document.uri)
+        if st is None:
+            return None
+        first, last = params.range.start.line + 1, params.range.end.line + 1
+        return inlay_hints(st.text, st.lines, first, last, lambda line: ls.focused(st, line).loaded)
+    return await ls.on_worker(work)
+
+
 @server.feature(T.TEXT_DOCUMENT_FORMATTING)
 @guarded("formatting")
 async def formatting(ls: MatcServer, params: T.DocumentFormattingParams):
