@@ -174,6 +174,37 @@ async def test_inlay_hints_give_each_binding_its_proven_range(client, workdir):
     assert [(h.position.line, h.label) for h in got] == [(half, ": ([0, 0.4], [0, 0.2], [0, 0.8])")]
 
 
+async def test_semantic_tokens_say_what_each_word_is(client, workdir):
+    from matc.lsp.tokens import MODIFIERS, TYPES
+    path = workdir / "tokens.mat"
+    text = ("fn f(x) = x * 2\n\nmaterial m { # 😀 é\n    a = f(light(direct, falloff: 0.1)) + #ff0000\n"
+            "    output color(front: a)\n}\n")
+    await open_doc(client, path, text)
+
+    async def words(text):
+        got = await client.text_document_semantic_tokens_full_async(T.SemanticTokensParams(
+            T.TextDocumentIdentifier(uri(path))))
+        out, line, start, lines = {}, 0, 0, text.split("\n")
+        for k in range(0, len(got.data), 5):
+            dl, ds, length, kind, mods = got.data[k:k + 5]
+            line, start = line + dl, (start + ds if dl == 0 else ds)
+            units = lines[line].encode("utf-16-le")
+            word = units[2 * start:2 * (start + length)].decode("utf-16-le")
+            out[(line, word)] = (TYPES[kind], {m for i, m in enumerate(MODIFIERS) if mods >> i & 1})
+        return out
+    got = await words(text)
+    assert got[(0, "fn")] == ("keyword", set()) and got[(0, "f")] == ("function", {"declaration"})
+    assert got[(2, "m")] == ("class", {"declaration"}) and got[(2, "# 😀 é")] == ("comment", set())
+    assert got[(3, "light")] == ("function", {"defaultLibrary"}) and got[(3, "f")] == ("function", set())
+    assert got[(3, "direct")] == ("enumMember", {"defaultLibrary"}) and got[(3, "falloff")] == ("property", set())
+    assert got[(3, "#ff0000")] == ("number", set()) and got[(3, "a")] == ("variable", {"declaration"})
+    assert got[(4, "front")] == ("property", set()) and got[(4, "a")] == ("variable", set())
+    # after an edit above it, the words below are where they now are
+    edit(client, uri(path), 2, (1, 0), (1, 0), "\n# 𝄞\n")
+    moved = await words(text := text.replace("\n\n", "\n\n# 𝄞\n\n", 1))
+    assert moved[(5, "light")] == ("function", {"defaultLibrary"}) and moved[(2, "# 𝄞")] == ("comment", set())
+
+
 async def test_hover_at_an_error_shows_it_and_what_was_meant(client, workdir):
     path = workdir / "wrong.mat"
     lines = ["material w {", "    l = light(direct_and_ambient, fallof: 0.1)", "    output color(front: l * nope)", "}"]

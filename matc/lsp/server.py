@@ -32,6 +32,7 @@ from matc.version import __version__
 from matc.diagnostics import MatcError, Severity
 from matc.project.fixes import fixes_for, line_starts
 from matc.lsp import features as F
+from matc.lsp import tokens
 from matc.lsp.index import DOCUMENTS, FORMATTED, build_index
 from matc.lsp.linting import Linters
 from matc.lsp.lint_worker import lint as lint_in_server
@@ -44,6 +45,8 @@ DEBOUNCE_S = 0.05
 MAX_PUBLISHED = 1000
 #: How many one-material states hovers keep (MatcServer.focused).
 FOCUSED = 64
+#: The open documents' semantic tokens, by declaration (used on the worker thread).
+TOKENS = tokens.TokenCache()
 _SEVERITY = {Severity.ERROR: T.DiagnosticSeverity.Error, Severity.WARNING: T.DiagnosticSeverity.Warning,
              Severity.NOTE: T.DiagnosticSeverity.Information}
 log = logging.getLogger("matc.lsp")
@@ -265,7 +268,7 @@ async def did_close(ls: MatcServer, params: T.DidCloseTextDocumentParams):
         task.cancel()
     ls.states.pop(uri, None)
     ls.linters.forget(doc_path(uri))
-    for cache in (DOCUMENTS, FORMATTED):
+    for cache in (DOCUMENTS, FORMATTED, TOKENS):
         ls.worker.submit(cache.forget, doc_path(uri))     # on the thread that uses them
     ls.text_document_publish_diagnostics(T.PublishDiagnosticsParams(uri, []))
 
@@ -415,6 +418,17 @@ async def inlay_hint(ls: MatcServer, params: T.InlayHintParams):
             return None
         first, last = params.range.start.line + 1, params.range.end.line + 1
         return inlay_hints(st.text, st.lines, first, last, lambda line: ls.focused(st, line).loaded)
+    return await ls.on_worker(work)
+
+
+@server.feature(T.TEXT_DOCUMENT_SEMANTIC_TOKENS_FULL, tokens.LEGEND)
+@guarded("semanticTokens")
+async def semantic_tokens(ls: MatcServer, params: T.SemanticTokensParams):
+    def work():
+        st = _source_state(ls, params.text_document.uri)
+        if st is None:
+            return None
+        return (TOKENS if st.kept else tokens.TokenCache()).tokens(st.path, st.text)
     return await ls.on_worker(work)
 
 
