@@ -146,6 +146,7 @@ async def test_hover(client, workdir):
     assert "constant value: `rgb(1.0, 0.5, 2.0)`" in hov.contents.value
     hov = await client.text_document_hover_async(T.HoverParams(**at(noise_line, 4, doc)))
     assert "`map_u`" in hov.contents.value and "`map_v`" in hov.contents.value
+    assert "proven range: `[0, 1]`" in hov.contents.value     # perlin's, what the range analysis proves
     hov = await client.text_document_hover_async(T.HoverParams(**at(falloff, 12, doc)))
     assert "fn tint(x, c)" in hov.contents.value and "lib.mat" in hov.contents.value
     out = lines.index("    output color(front: lit * k, back: lit)")
@@ -153,6 +154,55 @@ async def test_hover(client, workdir):
     assert "output `color`" in hov.contents.value and "`back`" in hov.contents.value
     hov = await client.text_document_hover_async(T.HoverParams(**at(noise_line, 15, doc)))
     assert "noise value 0" in hov.contents.value            # an enum word
+
+
+async def test_inlay_hints_give_each_binding_its_proven_range(client, workdir):
+    path = workdir / "hints.mat"
+    text = MAIN + "\nmaterial second {\n    half = rgb(0.5, 0.25, 1) * light(direct)\n    output color(front: half)\n}\n"
+    await open_doc(client, path, text)
+    lines = text.split("\n")
+    got = await client.text_document_inlay_hint_async(T.InlayHintParams(
+        T.TextDocumentIdentifier(uri(path)), T.Range(T.Position(0, 0), T.Position(len(lines), 0))))
+    hints = {(h.position.line, h.position.character): h.label for h in got}
+    n_line = next(i for i, s in enumerate(lines) if s.startswith("    n = noise("))
+    half = next(i for i, s in enumerate(lines) if s.startswith("    half ="))
+    assert hints[(n_line, 5)] == ": [0, 1]"
+    assert hints[(half, 8)] == ": ([0, 0.4], [0, 0.2], [0, 0.8])"     # direct light is at most 0.8 by default
+    # a range of lines: the hints there only
+    got = await client.text_document_inlay_hint_async(T.InlayHintParams(
+        T.TextDocumentIdentifier(uri(path)), T.Range(T.Position(half, 0), T.Position(half + 1, 0))))
+    assert [(h.position.line, h.label) for h in got] == [(half, ": ([0, 0.4], [0, 0.2], [0, 0.8])")]
+
+
+async def test_semantic_tokens_say_what_each_word_is(client, workdir):
+    from matc.lsp.tokens import MODIFIERS, TYPES
+    path = workdir / "tokens.mat"
+    text = ("fn f(x) = x * 2\n\nmaterial m { # 😀 é\n    a = f(light(direct, falloff: 0.1)) + #ff0000\n"
+            "    output color(front: a)\n}\n")
+    await open_doc(client, path, text)
+
+    async def words(text):
+        got = await client.text_document_semantic_tokens_full_async(T.SemanticTokensParams(
+            T.TextDocumentIdentifier(uri(path))))
+        out, line, start, lines = {}, 0, 0, text.split("\n")
+        for k in range(0, len(got.data), 5):
+            dl, ds, length, kind, mods = got.data[k:k + 5]
+            line, start = line + dl, (start + ds if dl == 0 else ds)
+            units = lines[line].encode("utf-16-le")
+            word = units[2 * start:2 * (start + length)].decode("utf-16-le")
+            out[(line, word)] = (TYPES[kind], {m for i, m in enumerate(MODIFIERS) if mods >> i & 1})
+        return out
+    got = await words(text)
+    assert got[(0, "fn")] == ("keyword", set()) and got[(0, "f")] == ("function", {"declaration"})
+    assert got[(2, "m")] == ("class", {"declaration"}) and got[(2, "# 😀 é")] == ("comment", set())
+    assert got[(3, "light")] == ("function", {"defaultLibrary"}) and got[(3, "f")] == ("function", set())
+    assert got[(3, "direct")] == ("enumMember", {"defaultLibrary"}) and got[(3, "falloff")] == ("property", set())
+    assert got[(3, "#ff0000")] == ("number", set()) and got[(3, "a")] == ("variable", {"declaration"})
+    assert got[(4, "front")] == ("property", set()) and got[(4, "a")] == ("variable", set())
+    # after an edit above it, the words below are where they now are
+    edit(client, uri(path), 2, (1, 0), (1, 0), "\n# 𝄞\n")
+    moved = await words(text := text.replace("\n\n", "\n\n# 𝄞\n\n", 1))
+    assert moved[(5, "light")] == ("function", {"defaultLibrary"}) and moved[(2, "# 𝄞")] == ("comment", set())
 
 
 async def test_hover_at_an_error_shows_it_and_what_was_meant(client, workdir):
@@ -232,6 +282,52 @@ async def test_random_edits_leave_the_server_with_the_clients_text(client, workd
     edits = await client.text_document_formatting_async(T.DocumentFormattingParams(
         T.TextDocumentIdentifier(doc), T.FormattingOptions(4, True)))
     assert (edits[0].new_text if edits else text) == format_source(text, str(path))
+
+
+#: Edits of the random-edit fuzz below: MATC_LSP_FUZZ_EDITS=2000 for a longer run by hand.
+FUZZ_EDITS = int(os.environ.get("MATC_LSP_FUZZ_EDITS", "36"))
+
+
+async def test_random_edits_anywhere_give_matc_lints_of_the_clients_text(client, workdir):
+    """Inserts and deletes at random UTF-16 positions of a file of several
+    materials (code, not only comments: declarations break and mend, lines
+    come and go, astral characters split nothing): every few edits the
+    published diagnostics are matc lint's of the client's text, and so the
+    server's kept declarations (matc.frontend.incremental) are never stale."""
+    import random
+    rng = random.Random(2025)
+    path, doc = workdir / "fuzz_any.mat", uri(workdir / "fuzz_any.mat")
+    text = "fn tint(x, c) = x * c\n\n" + "".join(
+        f"material q{i} {{\n    # 😀 {i}\n    a = tint(light(direct), rgb(0.{i}, 0.5, 0.5))\n"
+        f"    b = a * 3\n    output color(front: b)\n}}\n\n" for i in range(6))
+    await open_doc(client, path, text)
+    pieces = ["", "x", "😀", "𝄞", "\n", "\n\n", "}", "{", "(", ")", " ", "1", ",", "material m {", "nope",
+              "\nfn g(y) = y\n", "# c", "a"]
+    version = 1
+    for version in range(2, FUZZ_EDITS + 2):
+        i = rng.randint(0, len(text))          # a code point: 😀 is two UTF-16 units, never split
+        j = min(len(text), i + rng.choice([0, 0, 1, 2, 5]))
+        new = rng.choice(pieces)
+        start, end = _position(text, i), _position(text, j)
+        edit(client, doc, version, start, end, new)
+        text = text[:i] + new + text[j:]
+        if version % 6 == 0:
+            got = await diagnostics(client, doc, version)
+            assert [(d.code, d.message, d.range.start.line, d.range.start.character) for d in got] == \
+                _lint_utf16(text, path), (version, text)
+
+
+def _position(text: str, i: int) -> tuple[int, int]:
+    """The (line, UTF-16 character) of the string index ``i``."""
+    line = text.count("\n", 0, i)
+    start = text.rfind("\n", 0, i) + 1
+    return line, len(text[start:i].encode("utf-16-le")) // 2
+
+
+def _lint_utf16(text: str, path: Path):
+    lines = text.split("\n")
+    return [(d.code, d.message, d.span.line - 1, len(lines[d.span.line - 1][:d.span.col - 1].encode("utf-16-le")) // 2)
+            for d in matc.lint(matc.Source(text, str(path))).diagnostics][:1000]
 
 
 async def test_only_the_newest_version_is_published(client, workdir):

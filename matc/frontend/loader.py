@@ -31,7 +31,7 @@ from matc.frontend import ast as A
 from matc.frontend.builtins import BUILTINS
 from matc.frontend.approximate import DEFAULT_APPROX_ERROR
 from matc.frontend.lower import MaterialLowering, ModuleScope
-from matc.frontend.parser import parse
+from matc.frontend import incremental
 
 
 def import_path_dirs() -> list[Path]:
@@ -109,16 +109,17 @@ def load_source(text: str, path: str, import_path: Sequence[str] = (),
     DEFAULT_APPROX_ERROR, resolved here for every caller that has no
     configuration; a configured run passes its Settings' value), over
     the ranges proven in ``range_context``, a BakeContext or None: the default)."""
-    module, syntax = parse(text, path)
+    module, syntax = incremental.parse_source(text, path)
     if module is None:
         return Loaded(None, [], list(syntax))
-    return load_module(module, path, import_path, approx_error, range_context, syntax)
+    return load_module(module, path, import_path, approx_error, range_context, syntax, text)
 
 
 def load_module(module, path: str, import_path: Sequence[str] = (), approx_error: Optional[float] = None,
-                range_context=None, syntax: Sequence[Diagnostic] = ()) -> Loaded:
+                range_context=None, syntax: Sequence[Diagnostic] = (), text: Optional[str] = None) -> Loaded:
     """:func:`load_source` of a file already parsed (``module``, with its
-    syntax diagnostics ``syntax``)."""
+    syntax diagnostics ``syntax``; ``text``, where given, lets an editor's
+    incremental session keep each material's lowering by its text)."""
     if approx_error is None:
         approx_error = DEFAULT_APPROX_ERROR
     diags: list[Diagnostic] = list(syntax)
@@ -129,6 +130,8 @@ def load_module(module, path: str, import_path: Sequence[str] = (), approx_error
     graph.visited.add(top)
     imports = _collect_imports(module, path, top, scope, diags, graph)
     _define_fns(module, scope, diags, origin="")
+    keys = incremental.material_keys(text, module, sorted(graph.visited - {top}), approx_error) \
+        if range_context is None and text is not None else None
     materials = []
     seen: dict[str, A.MaterialDecl] = {}
     for item in module.items:
@@ -139,7 +142,8 @@ def load_module(module, path: str, import_path: Sequence[str] = (), approx_error
                               [Note("first defined here", seen[item.name].name_span)]))
             continue
         seen[item.name] = item
-        m = MaterialLowering(item, scope, diags, approx_error, range_context).run()
+        m = incremental.lower_material(item, path, keys and keys(item), diags, scope,
+                                       lambda: MaterialLowering(item, scope, diags, approx_error, range_context).run())
         if m is not None:
             materials.append(m)
     # An import is used when a function used here comes from it or from
@@ -186,16 +190,17 @@ def _collect_imports(module, path, key, scope, diags, graph: _Imports) -> list:
 
 
 def _parse_import(text: str, name: str):
-    """parse(text, name), once per run for each imported text (the parse is
-    only read, never changed, by what lowers it)."""
+    """The parse of an imported text (by the editor's kept chunks where an
+    incremental session is active), once per run for each text (the parse
+    is only read, never changed, by what lowers it)."""
     from matc.system.run_state import current
     state = current()
     if state is None:
-        return parse(text, name)
+        return incremental.parse_source(text, name)
     key = (name, text)
     got = state.parsed_imports.get(key)
     if got is None:
-        got = state.parsed_imports[key] = parse(text, name)
+        got = state.parsed_imports[key] = incremental.parse_source(text, name)
     return got
 
 

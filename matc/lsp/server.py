@@ -32,16 +32,21 @@ from matc.version import __version__
 from matc.diagnostics import MatcError, Severity
 from matc.project.fixes import fixes_for, line_starts
 from matc.lsp import features as F
-from matc.lsp.index import build_index
+from matc.lsp import tokens
+from matc.lsp.index import DOCUMENTS, FORMATTED, build_index
 from matc.lsp.linting import Linters
 from matc.lsp.lint_worker import lint as lint_in_server
 
-#: Seconds between the last edit and the lint it starts.
-DEBOUNCE_S = 0.15
+#: Seconds between the last edit and the lint it starts: short, since a lint
+#: after an edit re-lints only what the edit touched and a stale one stops at
+#: its next declaration (matc.lsp.linting).
+DEBOUNCE_S = 0.05
 #: The most diagnostics published for one document (then one "and N more").
 MAX_PUBLISHED = 1000
 #: How many one-material states hovers keep (MatcServer.focused).
 FOCUSED = 64
+#: The open documents' semantic tokens, by declaration (used on the worker thread).
+TOKENS = tokens.TokenCache()
 _SEVERITY = {Severity.ERROR: T.DiagnosticSeverity.Error, Severity.WARNING: T.DiagnosticSeverity.Warning,
              Severity.NOTE: T.DiagnosticSeverity.Information}
 log = logging.getLogger("matc.lsp")
@@ -67,8 +72,9 @@ def _over_the_limit(text: str, path: str) -> bool:
 class State:
     """What the server knows of one open document, for one version."""
 
-    def __init__(self, version, text: str, path: str):
+    def __init__(self, version, text: str, path: str, whole: bool = True):
         self.version, self.text, self.path = version, text, path
+        self.whole = whole                  # False: a material's text alone (MatcServer.focused)
         self.lines = F.Lines(text)
         self.diagnostics: list = []         # matc's, as last published
         self.diagnostics_of = None          # the version they are of
@@ -79,8 +85,13 @@ class State:
     @property
     def index(self):
         if self._index is None:
-            self._index = build_index(self.text, self.path)
+            self._index = build_index(self.text, self.path, self.kept)
         return self._index
+
+    @property
+    def kept(self) -> bool:
+        """Whether its declarations' parses are kept (an open document's whole text)."""
+        return self.whole and self.version is not None
 
     @property
     def loaded(self):
@@ -138,7 +149,7 @@ class MatcServer(LanguageServer):
         if text is None:
             return st
         key = (st.path, text)           # the path says where its imports are
-        got = self.focus_cache.pop(key, None) or State(st.version, text, st.path)
+        got = self.focus_cache.pop(key, None) or State(st.version, text, st.path, whole=False)
         got.diagnostics, got.diagnostics_of, got.version = st.diagnostics, st.diagnostics_of, st.version
         self.focus_cache[key] = got
         while len(self.focus_cache) > FOCUSED:
@@ -256,6 +267,9 @@ async def did_close(ls: MatcServer, params: T.DidCloseTextDocumentParams):
     if task is not None:
         task.cancel()
     ls.states.pop(uri, None)
+    ls.linters.forget(doc_path(uri))
+    for cache in (DOCUMENTS, FORMATTED, TOKENS):
+        ls.worker.submit(cache.forget, doc_path(uri))     # on the thread that uses them
     ls.text_document_publish_diagnostics(T.PublishDiagnosticsParams(uri, []))
 
 
@@ -394,6 +408,30 @@ async def folding_range(ls: MatcServer, params: T.FoldingRangeParams):
     return await ls.on_worker(work)
 
 
+@server.feature(T.TEXT_DOCUMENT_INLAY_HINT, T.InlayHintOptions(resolve_provider=False))
+@guarded("inlayHint")
+async def inlay_hint(ls: MatcServer, params: T.InlayHintParams):
+    def work():
+        from matc.lsp.hints import inlay_hints
+        st = _source_state(ls, params.text_document.uri)
+        if st is None:
+            return None
+        first, last = params.range.start.line + 1, params.range.end.line + 1
+        return inlay_hints(st.text, st.lines, first, last, lambda line: ls.focused(st, line).loaded)
+    return await ls.on_worker(work)
+
+
+@server.feature(T.TEXT_DOCUMENT_SEMANTIC_TOKENS_FULL, tokens.LEGEND)
+@guarded("semanticTokens")
+async def semantic_tokens(ls: MatcServer, params: T.SemanticTokensParams):
+    def work():
+        st = _source_state(ls, params.text_document.uri)
+        if st is None:
+            return None
+        return (TOKENS if st.kept else tokens.TokenCache()).tokens(st.path, st.text)
+    return await ls.on_worker(work)
+
+
 @server.feature(T.TEXT_DOCUMENT_FORMATTING)
 @guarded("formatting")
 async def formatting(ls: MatcServer, params: T.DocumentFormattingParams):
@@ -403,7 +441,7 @@ async def formatting(ls: MatcServer, params: T.DocumentFormattingParams):
         if st is None:
             return None
         try:
-            new = format_source(st.text, st.path)
+            new = format_source(st.text, st.path, (DOCUMENTS, FORMATTED) if st.kept else None)
         except MatcError:           # syntax errors: matc fmt leaves such a file as it is
             return None
         if new == st.text:

@@ -127,7 +127,7 @@ def _verify(result, materials, diags, same_graph):
     graphs: the promise of matc import, except for the materials (by index)
     the decompiler says it approximated."""
     from matc.frontend.loader import load_module, load_source
-    loaded = (load_module(result.parsed, "<decompiled>") if result.parsed is not None
+    loaded = (load_module(result.parsed, "<decompiled>", text=result.text) if result.parsed is not None
               else load_source(result.text, "<decompiled>"))
     approximated = result.approximated
     if len(loaded.materials) != len(materials):
