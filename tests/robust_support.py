@@ -90,100 +90,87 @@ def run_inprocess(argv, stdin: bytes = b"") -> Run:
     return _run_of(argv, r)
 
 
-#: Seconds a forked run may take before it counts as a hang (generous: the
+#: Seconds a guarded run may take before it counts as a hang (generous: the
 #: machine may be loaded; only a run that never ends should reach it).
-HANG_SECONDS = 20
+HANG_SECONDS = 60
+#: Seconds past HANG_SECONDS after which a hang that no signal interrupts (a
+#: lock in a C library) ends the whole test process with every thread's
+#: stack (faulthandler): pytest-xdist reports the test as crashed and goes on.
+HANG_BACKSTOP_SECONDS = 60
 
 
-def run_forked(argv, stdin: bytes = b"", timeout: float = HANG_SECONDS, memory_bytes: int | None = 4 << 30,
-               cwd=None) -> Run:
-    """:func:`_run_forked_once`, and once more if that hung: a child forked
-    from a pytest process that has run threads (OpenEXR's pool, GL, matc's deep
-    stack) can inherit a lock held at the fork and deadlock before matc runs (1
-    in ~2,600 forked runs in CI).  A real hang hangs twice."""
-    run = _run_forked_once(argv, stdin, timeout, memory_bytes, cwd)
-    if run.status == "hang":
-        # again in a fresh interpreter: a lock a parent thread held at the fork
-        # is held in every child forked while it is, so forking again can hang
-        # again (seen once a full suite had run Dask, GL and OCIO threads)
-        run = _run_fresh(argv, stdin, timeout, memory_bytes, cwd)
-    return run
+class Hang(BaseException):
+    """A guarded run past its time.  Not an Exception: matc's own handler of
+    unexpected exceptions must not turn it into an "internal error" line."""
 
 
-def _run_fresh(argv, stdin: bytes, timeout: float, memory_bytes, cwd) -> Run:
-    """``python -m matc ARGV`` in a new interpreter, as a forked run reports it."""
-    try:
-        p = cli_support.process(*argv, input=stdin, cwd=cwd or os.getcwd(), timeout=timeout + 10, check=False,
-                                memory=memory_bytes if hasattr(os, "fork") else None)
-    except subprocess.TimeoutExpired:
-        run = Run(cli_support.argv_of(argv))
-        run.status, run.escaped = "hang", f"hang: no result in {timeout} s (forked, then a fresh interpreter)"
-        return run
-    return _run_of(argv, p)
+def run_guarded(argv, stdin: bytes = b"", *, cwd=None, timeout: float = HANG_SECONDS,
+                memory: int | None = 4 << 30) -> Run:
+    """:func:`run_inprocess` in ``cwd``, as a hostile case needs it: a run
+    past ``timeout`` seconds is stopped (its status "hang") and a runaway
+    allocation past ``memory`` more bytes of address space is a MemoryError (the
+    run's ``escaped``), so either fails one test, not the session.
 
-
-def _run_forked_once(argv, stdin: bytes, timeout: float, memory_bytes, cwd) -> Run:
-    """:func:`run_inprocess` in a forked child (cheap: the parent's imports
-    are kept) under an address-space limit; a child past ``timeout`` seconds
-    is killed and the run's status is "hang".  Falls back to run_inprocess
-    where there is no fork."""
-    import pickle
-    import select
-    if not hasattr(os, "fork"):
-        return run_inprocess(argv, stdin)
-    r, w = os.pipe()
-    pid = os.fork()
-    if pid == 0:                                     # the child: never returns
-        code = 0
+    In this process, not a forked child: a child forked from pytest inherits
+    the state of threads it does not have (OpenEXR's pool, GL's, Dask's): a
+    child that writes an EXR after the parent wrote one waits for ever for
+    the pool, and forked runs hung so in the suite (7 cases x 20 s each, then
+    passing when retried in a fresh interpreter)."""
+    cwd = os.fspath(cwd) if cwd is not None else os.getcwd()
+    with _address_space(memory), _time_limit(timeout):
         try:
-            os.close(r)
-            if cwd is not None:
-                os.chdir(cwd)
-            if memory_bytes is not None:
-                import resource
-                resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
-            try:
-                run = run_inprocess(argv, stdin)
-            except MemoryError:
-                run = Run(list(argv), escaped="MemoryError: in the harness")
-            data = pickle.dumps(run)
-            with os.fdopen(w, "wb") as f:
-                f.write(data)
-        except BaseException:                        # noqa: BLE001 - the child must not return into pytest
-            code = 3
-        finally:
-            os._exit(code)
-    os.close(w)
-    chunks, deadline, hung = [], _now() + timeout, False
+            r = cli_support.matc(*argv, input=stdin, cwd=cwd, check=False, keep=CAPTURE_BYTES)
+        except Hang:
+            return Run(cli_support.argv_of(argv), status="hang", escaped=f"hang: no result in {timeout} s")
+    return _run_of(argv, r)
+
+
+@contextlib.contextmanager
+def _time_limit(seconds: float):
+    """Hang raised in the main thread after ``seconds`` (SIGALRM interrupts a
+    blocked read or a thread's join), and faulthandler's exit with every
+    stack HANG_BACKSTOP_SECONDS later; neither where there is no SIGALRM or
+    off the main thread (no limit then)."""
+    import faulthandler
+    import signal
+    import threading
+    if not hasattr(signal, "setitimer") or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum, frame):
+        raise Hang()
+    previous = signal.signal(signal.SIGALRM, stop)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    faulthandler.dump_traceback_later(seconds + HANG_BACKSTOP_SECONDS, exit=True, file=sys.__stderr__)
     try:
-        while True:
-            left = deadline - _now()
-            if left <= 0:
-                hung = True
-                break
-            ready, _, _ = select.select([r], [], [], left)
-            if ready:
-                b = os.read(r, 1 << 20)
-                if not b:
-                    break
-                chunks.append(b)
+        yield
     finally:
-        os.close(r)
-        if hung:
-            with contextlib.suppress(OSError):
-                os.kill(pid, 9)
-        _, wstatus = os.waitpid(pid, 0)
-    if hung:
-        return Run(list(argv), status="hang", escaped=f"hang: no result in {timeout} s")
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+        faulthandler.cancel_dump_traceback_later()
+
+
+@contextlib.contextmanager
+def _address_space(extra: int | None):
+    """This process's soft RLIMIT_AS at what it maps now plus ``extra`` bytes,
+    put back after (Linux: /proc/self/status; elsewhere no limit)."""
     try:
-        return pickle.loads(b"".join(chunks))
-    except Exception:                               # noqa: BLE001 - the child died before it answered
-        return Run(list(argv), status=f"died ({wstatus})", escaped=f"crash: wait status {wstatus}")
-
-
-def _now() -> float:
-    import time
-    return time.monotonic()
+        import resource
+        mapped = next(int(line.split()[1]) * 1024 for line in Path("/proc/self/status").open()
+                      if line.startswith("VmSize:"))
+        soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    except (ImportError, OSError, StopIteration, ValueError):
+        extra = None
+    if extra is None:
+        yield
+        return
+    limit = min(v for v in (mapped + extra, soft, hard) if v != resource.RLIM_INFINITY)
+    resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
+    try:
+        yield
+    finally:
+        resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
 
 
 def run_subprocess(argv, *, cwd=None, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, timeout=60,

@@ -205,7 +205,7 @@ def test_bench_escapes_a_material_name_from_json(tmp_path):
     doc = json.loads(red.output)
     doc["materials"][0]["name"] = "\x1b]0;pwned\x07\u202e"
     (tmp_path / "m.json").write_text(json.dumps(doc))
-    r = rs.run_forked(["bench", "m.json", "--sizes", "2", "--samples", "1", "--memory", "off",
+    r = rs.run_guarded(["bench", "m.json", "--sizes", "2", "--samples", "1", "--memory", "off",
                        "--precision", "float32"], cwd=tmp_path, timeout=120)
     assert r.status == 0, r.text
     assert b"\x1b" not in r.out and "\u202e".encode() not in r.out

@@ -249,10 +249,10 @@ def test_fmt_diff_of_a_huge_change_is_one_hunk_that_patch_applies(tmp_path):
     import subprocess
     text = "".join(f"fn f{i}() = {i}\n" for i in range(20_000))
     (tmp_path / "in.mat").write_text(text)
-    r = rs.run_forked(["fmt", "--diff", "in.mat"], cwd=tmp_path, timeout=120)
+    r = rs.run_guarded(["fmt", "--diff", "in.mat"], cwd=tmp_path, timeout=120)
     assert r.status == 1, r.text
     assert b"@@ -1,20000 +1,39999 @@" in r.out
     if shutil.which("patch"):
         (tmp_path / "d.diff").write_bytes(r.out)
         subprocess.run(["patch", "-s", "in.mat", "d.diff"], cwd=tmp_path, check=True, timeout=60)
-        assert rs.run_forked(["fmt", "--check", "in.mat"], cwd=tmp_path, timeout=120).status == 0
+        assert rs.run_guarded(["fmt", "--check", "in.mat"], cwd=tmp_path, timeout=120).status == 0

@@ -216,7 +216,7 @@ def test_errors_deep_inside_brackets_are_reported_without_hanging(tmp_path, dept
     text = ("material m {\n  output color(front: rgb(1, 1, 1) * " + "(" * half + "\x1b]0;x\x07"
             + "(" * half + "1" + ")" * depth + "\n}\n")
     (tmp_path / "in.mat").write_text(text)
-    r = rs.run_forked(["import", "in.mat", "-o", "out.mat"], cwd=tmp_path, timeout=120)
+    r = rs.run_guarded(["import", "in.mat", "-o", "out.mat"], cwd=tmp_path, timeout=120)
     assert r.status == 1, r.text
     assert "E101" in r.text and "E100" in r.text and "internal error" not in r.text
     assert not rs.problems(r, len(text))
@@ -226,5 +226,5 @@ def test_errors_deep_inside_brackets_are_reported_without_hanging(tmp_path, dept
 def test_unclosed_brackets_at_end_of_file_close_in_one_pass(tmp_path):
     text = "material m {\n  output color(front: " + "(" * 60_000 + "1\n"
     (tmp_path / "in.mat").write_text(text)
-    r = rs.run_forked(["lint", "in.mat"], cwd=tmp_path, timeout=120)
+    r = rs.run_guarded(["lint", "in.mat"], cwd=tmp_path, timeout=120)
     assert r.status == 1 and "E100" in r.text and "unexpected end of file" in r.text, r.text

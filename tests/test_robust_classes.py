@@ -7,8 +7,8 @@ and deep nesting through every reader; JSON of every wrong type.
 Each run must keep the promises of tests/robust_support.py (exit 0/1/2, no
 internal error or traceback, bounded output with control characters
 escaped, no environment leaked, no file touched but the output) and, where it
-refuses, name the file or a location.  Runs are forked (robust_support.
-run_forked) so a hang or a runaway allocation fails one test, not the session.
+refuses, name the file or a location.  Runs are guarded (robust_support.
+run_guarded) so a hang or a runaway allocation fails one test, not the session.
 CI runs as root: device nodes are scratch nodes made in tmp_path, never /dev."""
 import json
 import math
@@ -36,8 +36,8 @@ POSIX = pytest.mark.skipif(not hasattr(os, "fork"), reason="POSIX only")
 pytestmark = POSIX
 
 
-def forked(tmp_path, argv, stdin=b"", timeout=rs.HANG_SECONDS, memory=4 << 30):
-    return rs.run_forked(argv, stdin, timeout=timeout, memory_bytes=memory, cwd=tmp_path)
+def guarded(tmp_path, argv, stdin=b"", timeout=rs.HANG_SECONDS, memory=4 << 30):
+    return rs.run_guarded(argv, stdin, timeout=timeout, memory=memory, cwd=tmp_path)
 
 
 def assert_kept(run, *, input_bytes=0, text_stdout=True, names=(), refuse=False, leak_check=True):
@@ -189,7 +189,7 @@ def test_reading_a_hostile_input_keeps_every_promise(command, hostile, tmp_path)
     if hostile == "fifo-with-writer":    # the test's writer moves its times; it must stay a FIFO
         outputs = [*outputs, path]
     before = rs.snapshot(tmp_path)
-    run = forked(tmp_path, argv, memory=2 << 30)
+    run = guarded(tmp_path, argv, memory=2 << 30)
     if hostile == "fifo-with-writer":
         assert stat.S_ISFIFO((tmp_path / path).lstat().st_mode), f"{argv}: the FIFO was replaced"
     assert_kept(run, text_stdout=text, names=(path, os.path.basename(path)), refuse=refuse)
@@ -227,7 +227,7 @@ def _no_temp_files(tmp_path):
 def _write(tmp_path, command, out):
     argv, _ = WRITING[command]
     (tmp_path / "good.mat").write_text(rs.GOOD_MAT)
-    return forked(tmp_path, [out if a == "O" else a for a in argv])
+    return guarded(tmp_path, [out if a == "O" else a for a in argv])
 
 
 @pytest.mark.parametrize("command", list(WRITING))
@@ -400,7 +400,7 @@ def test_past_a_limit_is_a_diagnostic(case, tmp_path):
     name, text, argv = LIMIT_CASES[case]
     (tmp_path / name).write_text(text)
     before = rs.snapshot(tmp_path)
-    run = forked(tmp_path, argv, memory=3 << 30)
+    run = guarded(tmp_path, argv, memory=3 << 30)
     about_the_file = case.startswith(("bitmap", "nesting", "import"))
     assert_kept(run, input_bytes=len(text), names=(name,) if about_the_file else (), refuse=True)
     assert not rs.touched(before, rs.snapshot(tmp_path), ("big.mat", "big.n4.exr"))
@@ -409,7 +409,7 @@ def test_past_a_limit_is_a_diagnostic(case, tmp_path):
 def test_at_the_sample_limit_it_bakes(tmp_path):
     (tmp_path / "m.mat").write_text(rs.GOOD_MAT)
     at_limit = math.isqrt(MAX_SAMPLES) ** 2                     # the largest square the limit allows
-    run = forked(tmp_path, ["bake", "m.mat", "-o", "o.png", "--size", "1", "--samples", str(at_limit), "-q"])
+    run = guarded(tmp_path, ["bake", "m.mat", "-o", "o.png", "--size", "1", "--samples", str(at_limit), "-q"])
     assert_kept(run)
     assert run.status == 0, run.err
 
@@ -501,7 +501,7 @@ def test_an_undefined_enum_value_is_a_located_error(case, command, tmp_path):
     data = make()
     (tmp_path / file).write_bytes(data)
     argv = [file if a == "P" else a for a in ENUM_COMMANDS[command]]
-    run = forked(tmp_path, argv)
+    run = guarded(tmp_path, argv)
     assert_kept(run, input_bytes=len(data), text_stdout=True)
     assert run.status == 1, f"{argv}: status {run.status}\n{run.err.decode('utf-8', 'replace')}"
     assert LOCATION.search(run.text), f"no location in\n{run.text}"
@@ -517,7 +517,7 @@ def _deep_bytes(n):
     """A graph of ``n`` nested clamps, as protocol bytes (compiled by matc itself)."""
     def make(tmp_path):
         (tmp_path / "src.mat").write_text(_clamps(n))
-        run = forked(tmp_path, ["compile", "src.mat", "--target", "bytes", "-O0", "-o", "deep.bin"], timeout=60)
+        run = guarded(tmp_path, ["compile", "src.mat", "--target", "bytes", "-O0", "-o", "deep.bin"], timeout=60)
         if run.status != 0:
             pytest.skip(f"matc cannot compile {n} nested clamps to make the input: {run.err[:200]!r}")
         (tmp_path / "src.mat").unlink()
@@ -569,7 +569,7 @@ def test_deep_nesting_is_handled_or_refused_with_a_diagnostic(case, command, tmp
     argv = [path if a == "P" else a for a in DEEP_COMMANDS[command]]
     before = rs.snapshot(tmp_path)
     # 80,000 levels take fmt 14 s on a quiet 2-core machine: the guard is for runs that never end
-    run = forked(tmp_path, argv, timeout=120)
+    run = guarded(tmp_path, argv, timeout=120)
     assert_kept(run, input_bytes=size, names=(path,))
     assert not rs.touched(before, rs.snapshot(tmp_path), ("o.png",))
 

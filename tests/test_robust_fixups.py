@@ -4,7 +4,7 @@ chains), huge number literals in every report format, names the language
 cannot spell through ``matc import``, and control characters in every JSON
 and GLSL matc writes.
 
-Runs are forked (robust_support.run_forked): a hang or a crash fails one
+Runs are guarded (robust_support.run_guarded): a hang or a runaway allocation fails one
 test, and every run must keep the promises of robust_support.problems."""
 import json
 import os
@@ -24,8 +24,8 @@ LOCATED = re.compile(r"^(?P<file>[^\n:]+):(?P<line>\d+):(?P<col>\d+): error: (?P
                      re.M)
 
 
-def forked(tmp_path, argv, timeout=rs.HANG_SECONDS):
-    return rs.run_forked(argv, timeout=timeout, cwd=tmp_path)
+def guarded(tmp_path, argv, timeout=rs.HANG_SECONDS):
+    return rs.run_guarded(argv, timeout=timeout, cwd=tmp_path)
 
 
 def assert_kept(run, input_bytes=0, stdout_is_text=True):
@@ -65,7 +65,7 @@ def scene_run(tmp_path, command, scene_text: str | bytes, timeout=rs.HANG_SECOND
     (tmp_path / "m.mat").write_text(SCENE_MAT)
     data = scene_text.encode() if isinstance(scene_text, str) else scene_text
     (tmp_path / "s.json").write_bytes(data)
-    run = forked(tmp_path, SCENE_COMMANDS[command] + ["--scene", "s.json"], timeout)
+    run = guarded(tmp_path, SCENE_COMMANDS[command] + ["--scene", "s.json"], timeout)
     assert_kept(run, len(data))
     return run
 
@@ -198,7 +198,7 @@ def test_a_chain_of_30000_alternatives_under_a_scene_does_not_hang(tmp_path, sce
     quadratic (10,000 took a minute)."""
     (tmp_path / "m.json").write_text(_alternative_chain(30_000))
     (tmp_path / "s.json").write_text(json.dumps(scene))
-    run = forked(tmp_path, ["compile", "m.json", "--target", "json", "-o", "out.json", "--scene", "s.json"], 60)
+    run = guarded(tmp_path, ["compile", "m.json", "--target", "json", "-o", "out.json", "--scene", "s.json"], 60)
     assert_kept(run, 4 << 20)
     assert run.status in (0, 1), run.text
     assert "takes path" in run.text and "more N704 diagnostics" in run.text
@@ -247,7 +247,7 @@ def test_huge_number_literals_in_every_input_and_output_format(tmp_path, kind, l
         pytest.skip("fmt reads .mat only")
     text = _huge_input(kind, HUGE[literal])
     (tmp_path / f"in.{kind}").write_text(text)
-    run = forked(tmp_path, argv[:1] + [f"in.{kind}"] + argv[1:])
+    run = guarded(tmp_path, argv[:1] + [f"in.{kind}"] + argv[1:])
     assert_kept(run, len(text), stdout_is_text=argv[0] != "compile")
     assert run.status in (1, 2) if argv[0] != "import" else run.status in (0, 1), run.text
     if argv[0] == "lint" and argv[2] in ("json", "sarif"):
@@ -373,13 +373,13 @@ def test_diagnostics_in_import_headers_are_single_line_comments(tmp_path):
     evil = "x\n}\nmaterial injected {\n  output color(front: 1)\n}\n#"
     text = _named_vml("m").replace("</fragment-texture>", f"<filtered>{_xml_text(evil)}</filtered></fragment-texture>")
     (tmp_path / "in.vml").write_text(text)
-    run = forked(tmp_path, ["import", "in.vml", "-o", "out.mat", "--no-bitmaps"])
+    run = guarded(tmp_path, ["import", "in.vml", "-o", "out.mat", "--no-bitmaps"])
     assert_kept(run, len(text))
     assert run.status == 1 and "E601" in run.text, run.text       # the input's error, written anyway
     mat = (tmp_path / "out.mat").read_text()
     assert "E601" in mat and [line for line in mat.split("\n") if line.startswith("material")] == ["material m {"]
     assert not RAW_CONTROL.search(mat)
-    assert forked(tmp_path, ["compile", "out.mat", "-t", "json", "-o", "back.json"]).status == 0
+    assert guarded(tmp_path, ["compile", "out.mat", "-t", "json", "-o", "back.json"]).status == 0
 
 
 def test_a_run_in_the_same_process_does_not_inherit_the_last_runs_inputs(tmp_path):
@@ -425,7 +425,7 @@ def _assert_nothing_raw(data: bytes, what: str):
 
 def test_compile_json_escapes_controls_and_bidi_and_keeps_the_names(tmp_path):
     (tmp_path / "n.json").write_text(_names_json())
-    run = forked(tmp_path, ["compile", "n.json", "-t", "json", "-o", "out.json"])
+    run = guarded(tmp_path, ["compile", "n.json", "-t", "json", "-o", "out.json"])
     assert_kept(run)
     assert run.status == 0, run.text
     data = (tmp_path / "out.json").read_bytes()
@@ -435,13 +435,13 @@ def test_compile_json_escapes_controls_and_bidi_and_keeps_the_names(tmp_path):
     assert {f.get("layer_r") for f in doc["materials"][0]["fragments"]} >= set(NAMES)   # same meaning
     assert doc["materials"][0]["name"] == NAMES[0] + NAMES[1]
     # and it reads back as the same graph
-    back = forked(tmp_path, ["compile", "out.json", "-t", "json", "-o", "again.json"])
+    back = guarded(tmp_path, ["compile", "out.json", "-t", "json", "-o", "again.json"])
     assert back.status == 0 and (tmp_path / "again.json").read_bytes() == data, back.text
 
 
 def test_emit_ir_escapes_names_too(tmp_path):
     (tmp_path / "n.json").write_text(_names_json())
-    run = forked(tmp_path, ["compile", "n.json", "-t", "json", "-o", "out.json", "--emit", "ir"])
+    run = guarded(tmp_path, ["compile", "n.json", "-t", "json", "-o", "out.json", "--emit", "ir"])
     assert_kept(run)
     _assert_nothing_raw(run.out + run.err, "--emit ir")
 
@@ -449,7 +449,7 @@ def test_emit_ir_escapes_names_too(tmp_path):
 @pytest.mark.parametrize("fmt", ["json", "sarif", "text", "github"])
 def test_lint_reports_of_names_hold_no_raw_controls(tmp_path, fmt):
     (tmp_path / "n.json").write_text(_names_json())
-    run = forked(tmp_path, ["lint", "n.json", "--format", fmt, "--fail-on", "never"])
+    run = guarded(tmp_path, ["lint", "n.json", "--format", fmt, "--fail-on", "never"])
     assert_kept(run)
     _assert_nothing_raw(run.out + run.err, f"lint --format {fmt}")
     if fmt in ("json", "sarif"):
@@ -461,7 +461,7 @@ def test_glsl_from_hostile_names_is_ascii_and_valid(tmp_path, form):
     from glsl_support import assert_glslang_all_ok, functions_harness
     (tmp_path / "n.json").write_text(_names_json())
     (tmp_path / "s.json").write_text(json.dumps({"layers": {n: "u" for n in NAMES}}))   # the compute form's
-    run = forked(tmp_path, ["compile", "n.json", "-t", "glsl", "--glsl-form", form, "-o", "out.glsl",
+    run = guarded(tmp_path, ["compile", "n.json", "-t", "glsl", "--glsl-form", form, "-o", "out.glsl",
                             "--interface-out", "iface.json", "--scene", "s.json"])
     assert_kept(run)
     assert run.status == 0, run.text
@@ -482,7 +482,7 @@ def test_glsl_from_hostile_names_is_ascii_and_valid(tmp_path, form):
 def test_bench_json_holds_no_raw_controls(tmp_path):
     name = "b\x85\u202e\x7f.mat"
     (tmp_path / name).write_text(rs.GOOD_MAT)
-    run = forked(tmp_path, ["bench", name, "--format", "json", "--sizes", "4", "--samples", "1"], timeout=120)
+    run = guarded(tmp_path, ["bench", name, "--format", "json", "--sizes", "4", "--samples", "1"], timeout=120)
     assert_kept(run)
     assert run.status == 0, run.text
     _assert_nothing_raw(run.out, "bench --json")
@@ -498,7 +498,7 @@ def test_an_argument_with_a_nul_character_is_a_usage_error(tmp_path, argv):
     """A real argv cannot hold NUL, but a caller in-process can pass one;
     os.stat raised ValueError inside click (fuzz_all --seed 4, cli #213)."""
     (tmp_path / "ok.mat").write_text(rs.GOOD_MAT)
-    run = forked(tmp_path, argv)
+    run = guarded(tmp_path, argv)
     assert_kept(run)
     assert run.status == 2 and "NUL character" in run.text and "[E901]" in run.text, run.text
 

@@ -526,7 +526,7 @@ def test_a_vml_bitmap_of_no_texels_is_e700_not_an_internal_error(tmp_path):
         '<mapping>f2</mapping></fragment-texture>\n'
         '<fragment-output id="f0"><label>color</label><front>f1</front></fragment-output>\n'
         '</fragments></node-material>\n</vml>\n')
-    r = rs.run_forked(["bake", "in.vml", "-o", "o.png", "--size", "2", "--samples", "4", "-q"], cwd=tmp_path,
+    r = rs.run_guarded(["bake", "in.vml", "-o", "o.png", "--size", "2", "--samples", "4", "-q"], cwd=tmp_path,
                       timeout=120)
     assert r.status == 1 and "E700" in r.text and "internal error" not in r.text, r.text
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.vml"]

@@ -363,7 +363,7 @@ def test_emit_ir_escapes_a_material_name_from_json(tmp_path):
     doc = json.loads(red.output)
     doc["materials"][0]["name"] = "\x1b]0;pwned\x07"
     (tmp_path / "m.json").write_text(json.dumps(doc))
-    r = rs.run_forked(["compile", "m.json", "--target", "json", "--emit", "ir"], cwd=tmp_path, timeout=120)
+    r = rs.run_guarded(["compile", "m.json", "--target", "json", "--emit", "ir"], cwd=tmp_path, timeout=120)
     assert r.status == 0, r.text
     assert b"\x1b" not in r.out and b"material \\x1b]0;pwned\\x07" in r.out
 
@@ -373,7 +373,7 @@ def test_emit_ir_prints_a_pass_that_changed_nothing_in_one_line(tmp_path):
     times (580 KB for 1.7 KB); a pass that leaves the graph as it was says so."""
     text = "material m {\n  output color(front: rgb(1, 1, 1) * " + "-" * 1650 + "1)\n}\n"
     (tmp_path / "in.mat").write_text(text)
-    r = rs.run_forked(["compile", "in.mat", "--target", "bytes", "--emit", "ir"], cwd=tmp_path, timeout=120)
+    r = rs.run_guarded(["compile", "in.mat", "--target", "bytes", "--emit", "ir"], cwd=tmp_path, timeout=120)
     assert r.status == 0, r.text
     assert b";; m after prune\n(unchanged)\n" in r.out
     assert not rs.problems(r, len(text))

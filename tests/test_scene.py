@@ -189,7 +189,7 @@ def test_a_scene_bitmap_path_with_a_nul_is_e703(tmp_path):
     import json
     (tmp_path / "m.mat").write_text('material m {\n    output color(front: texture(7, geometry("map_u", "map_v", "")))\n}\n')
     (tmp_path / "scene.json").write_text(json.dumps({"version": 1, "bitmaps": {"7": "a\u0000b\u001b[2J.png"}}))
-    r = rs.run_forked(["preview", "m.mat", "-o", "p.png", "--size", "4", "--scene", "scene.json"], cwd=tmp_path,
+    r = rs.run_guarded(["preview", "m.mat", "-o", "p.png", "--size", "4", "--scene", "scene.json"], cwd=tmp_path,
                       timeout=120)
     assert r.status in (1, 2) and "E703" in r.text and "NUL" in r.text, r.text
     assert "internal error" not in r.text and "\x1b" not in r.text

@@ -1,7 +1,8 @@
-"""The robustness harness: a forked run that hangs is tried again in a fresh
-interpreter, whose result reads like a forked one.  The suite's conftest: a
-suite started as a background job still lets its children see SIGINT, and
-each pytest-xdist worker keeps a lint cache of its own."""
+"""The robustness harness: a guarded run past its time is stopped as a hang
+and one past its address space fails with a MemoryError, each failing its
+test and not the session.  The suite's conftest: a suite started as a
+background job still lets its children see SIGINT, and each pytest-xdist
+worker keeps a lint cache of its own."""
 from __future__ import annotations
 
 import os
@@ -17,11 +18,39 @@ import robust_support as rs
 TESTS = Path(__file__).resolve().parent
 
 
-def test_a_forked_hang_is_retried_in_a_fresh_interpreter(monkeypatch, tmp_path):
-    monkeypatch.setattr(rs, "_run_forked_once", lambda *a: rs.Run(list(a[0]), status="hang", escaped="hang"))
-    (tmp_path / "dir.mat").mkdir()
-    run = rs.run_forked(["compile", "dir.mat"], cwd=tmp_path)
-    assert run.status == 2 and b"is a directory" in run.err and run.err_written == len(run.err)
+@pytest.mark.skipif(not hasattr(signal, "setitimer") or not hasattr(os, "mkfifo"), reason="POSIX timers and FIFOs")
+def test_a_guarded_run_past_its_time_is_a_hang_and_the_process_goes_on(tmp_path):
+    """A FIFO that never gets a writer is waited for, as cat waits: the guard
+    stops the run, and this process's directory and streams are put back."""
+    os.mkfifo(tmp_path / "pipe.mat")
+    cwd, streams = os.getcwd(), (sys.stdin, sys.stdout, sys.stderr)
+    try:
+        run = rs.run_guarded(["lint", "pipe.mat"], cwd=tmp_path, timeout=1)
+    finally:        # a writer that comes and goes ends a wait left on another thread
+        _come_and_go(tmp_path / "pipe.mat")
+    assert run.status == "hang" and ("hang", "hang: no result in 1 s") in rs.problems(run), run
+    assert os.getcwd() == cwd and (sys.stdin, sys.stdout, sys.stderr) == streams
+    (tmp_path / "ok.mat").write_text(rs.GOOD_MAT)
+    assert rs.run_guarded(["lint", "ok.mat"], cwd=tmp_path).status == 0       # and the next run is whole
+
+
+def _come_and_go(fifo) -> None:
+    """Open ``fifo`` for writing and close it: a reader waiting on it sees end of file."""
+    try:
+        os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+    except OSError:                 # ENXIO: nobody has it open for reading
+        pass
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="Linux: the guard reads VmSize")
+def test_a_guarded_run_may_map_only_its_budget_and_the_limit_is_put_back():
+    import resource
+    before = resource.getrlimit(resource.RLIMIT_AS)
+    with rs._address_space(64 << 20):
+        with pytest.raises(MemoryError):
+            bytearray(256 << 20)
+    assert resource.getrlimit(resource.RLIMIT_AS) == before
+    assert len(bytearray(256 << 20)) == 256 << 20
 
 
 def _after_conftest(code: str, env=None, **popen) -> str:
