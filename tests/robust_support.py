@@ -90,12 +90,17 @@ def run_inprocess(argv, stdin: bytes = b"") -> Run:
     return _run_of(argv, r)
 
 
-#: Seconds a guarded run may take before it counts as a hang (generous: the
-#: machine may be loaded; only a run that never ends should reach it).
+#: CPU seconds a guarded run may take before it counts as a hang (generous:
+#: only a run that never ends should reach it).  CPU time, not wall time: on
+#: the shared 2-core machine a run may get an eighth of a core, and the
+#: 80,000-deep cases took 10 s of CPU in 106 s.
 HANG_SECONDS = 60
-#: Seconds past HANG_SECONDS after which a hang that no signal interrupts (a
-#: lock in a C library) ends the whole test process with every thread's
-#: stack (faulthandler): pytest-xdist reports the test as crashed and goes on.
+#: A run blocked without using the CPU (waiting on a FIFO) is stopped after
+#: this many times its CPU seconds of wall time.
+HANG_WALL_FACTOR = 10
+#: Seconds past that after which a hang that no signal interrupts (a lock in
+#: a C library) ends the whole test process with every thread's stack
+#: (faulthandler): pytest-xdist reports the test as crashed and goes on.
 HANG_BACKSTOP_SECONDS = 60
 
 
@@ -107,7 +112,7 @@ class Hang(BaseException):
 def run_guarded(argv, stdin: bytes = b"", *, cwd=None, timeout: float = HANG_SECONDS,
                 memory: int | None = 4 << 30) -> Run:
     """:func:`run_inprocess` in ``cwd``, as a hostile case needs it: a run
-    past ``timeout`` seconds is stopped (its status "hang") and a runaway
+    past ``timeout`` seconds of CPU is stopped (its status "hang") and a runaway
     allocation past ``memory`` more bytes of address space is a MemoryError (the
     run's ``escaped``), so either fails one test, not the session.
 
@@ -121,16 +126,18 @@ def run_guarded(argv, stdin: bytes = b"", *, cwd=None, timeout: float = HANG_SEC
         try:
             r = cli_support.matc(*argv, input=stdin, cwd=cwd, check=False, keep=CAPTURE_BYTES)
         except Hang:
-            return Run(cli_support.argv_of(argv), status="hang", escaped=f"hang: no result in {timeout} s")
+            return Run(cli_support.argv_of(argv), status="hang",
+                       escaped=f"hang: no result in {timeout} s of CPU or {timeout * HANG_WALL_FACTOR} s")
     return _run_of(argv, r)
 
 
 @contextlib.contextmanager
 def _time_limit(seconds: float):
-    """Hang raised in the main thread after ``seconds`` (SIGALRM interrupts a
-    blocked read or a thread's join), and faulthandler's exit with every
-    stack HANG_BACKSTOP_SECONDS later; neither where there is no SIGALRM or
-    off the main thread (no limit then)."""
+    """Hang raised in the main thread after ``seconds`` of this process's CPU
+    time (SIGPROF) or HANG_WALL_FACTOR times that of wall time (SIGALRM): a
+    signal interrupts a blocked read or a thread's join.  faulthandler's exit
+    with every stack HANG_BACKSTOP_SECONDS later.  No limit where there are no
+    interval timers, or off the main thread."""
     import faulthandler
     import signal
     import threading
@@ -140,14 +147,18 @@ def _time_limit(seconds: float):
 
     def stop(signum, frame):
         raise Hang()
-    previous = signal.signal(signal.SIGALRM, stop)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    faulthandler.dump_traceback_later(seconds + HANG_BACKSTOP_SECONDS, exit=True, file=sys.__stderr__)
+    wall = seconds * HANG_WALL_FACTOR
+    timers = ((signal.SIGPROF, signal.ITIMER_PROF, seconds), (signal.SIGALRM, signal.ITIMER_REAL, wall))
+    previous = [signal.signal(sig, stop) for sig, _, _ in timers]
+    for _, timer, after in timers:
+        signal.setitimer(timer, after)
+    faulthandler.dump_traceback_later(wall + HANG_BACKSTOP_SECONDS, exit=True, file=sys.__stderr__)
     try:
         yield
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
+        for (sig, timer, _), handler in zip(timers, previous):
+            signal.setitimer(timer, 0)
+            signal.signal(sig, handler)
         faulthandler.cancel_dump_traceback_later()
 
 
@@ -256,6 +267,38 @@ def mentions(run: Run, *names: str) -> bool:
     return any(n in text or display_path(n) in text for n in names)
 
 
+#: A location in a diagnostic: file:line:col, "line N", "byte N" or "at /path".
+LOCATION = re.compile(r":\d+:\d+:|\bline \d+|\bbyte \d+|\bat /")
+#: One located error line of the text format, its parts named.
+LOCATED = re.compile(r"^(?P<file>[^\n:]+):(?P<line>\d+):(?P<col>\d+): error: (?P<msg>[^\n]*)\[(?P<code>E\d+)\]$",
+                     re.M)
+
+
+def located(run: Run, code: str) -> list:
+    """The located error lines of ``code`` that ``run`` printed (LOCATED matches)."""
+    return [m for m in LOCATED.finditer(run.text) if m["code"] == code]
+
+
+def assert_kept(run: Run, input_bytes: int = 0, *, text_stdout: bool = True, names=(), refuse: bool = False,
+                leak_check: bool = True) -> None:
+    """:func:`problems` found none (lint's text and github reports are its
+    diagnostics, on stdout), nothing of the environment was printed, a
+    ``refuse``d input was refused, and a refusal names one of ``names`` or a
+    location; the failing run's command and stderr are in the message."""
+    why = f"{run.argv}: status {run.status}\n{run.err[:1500].decode('utf-8', 'replace')}"
+    lint_text = run.argv[:1] == ["lint"] and not ({"json", "sarif"} & set(run.argv))
+    found = problems(run, input_bytes, check_stdout_controls=text_stdout, diagnostics_on_stdout=lint_text)
+    assert not found, f"{found}\n{why}"
+    if leak_check:
+        leaked = leaks(run, environment_lines())
+        assert leaked is None, f"the environment ({leaked}) is in the output\n{why}"
+    if refuse:
+        assert run.status in (1, 2), why
+    if run.status != 0 and names:
+        assert mentions(run, *names) or LOCATION.search(run.text), \
+            f"the diagnostic names neither the file nor a location\n{why}"
+
+
 # --------------------------------------------------------------------------- snapshots
 
 
@@ -356,6 +399,48 @@ GOOD_MAT = ("material m {\n"
             "    c = rgb(0.5, 0.25, 1)\n"
             "    output color(front: c * light(), back: c)\n"
             "}\n")
+
+
+#: Every command that reads materials, by name: (argv for the input P, the
+#: outputs it may write, whether its stdout is text).
+READING = {
+    "compile-bytes": (["compile", "P", "--target", "bytes"], (), False),
+    "compile-json": (["compile", "P", "--target", "json"], (), True),
+    "compile-glsl": (["compile", "P", "--target", "glsl"], (), True),
+    "lint-text": (["lint", "P"], (), True),
+    "lint-json": (["lint", "P", "--format", "json"], (), True),
+    "lint-sarif": (["lint", "P", "--format", "sarif"], (), True),
+    "lint-github": (["lint", "P", "--format", "github"], (), True),
+    "import": (["import", "P"], (), True),
+    "fmt": (["fmt", "P"], ("P",), True),
+    "fmt-check": (["fmt", "--check", "P"], (), True),
+    "bake": (["bake", "P", "-o", "out.png", "--size", "2", "-q"], ("out.png",), True),
+    "preview": (["preview", "P", "-o", "p.png", "--size", "4", "--samples", "1"], ("p.png",), True),
+    "bench": (["bench", "P", "--sizes", "2", "--samples", "1", "--memory", "off", "--precision", "float32"],
+              (), True),
+}
+
+
+def reading_argv(name: str, path: str):
+    """READING[name] for the input ``path``: (argv, outputs, whether stdout is text)."""
+    argv, outputs, text = READING[name]
+    return [path if a == "P" else a for a in argv], [path if o == "P" else o for o in outputs], text
+
+
+#: A VML material of a blender over a colour and a light; {blend} and {light}
+#: are the two enum values.
+BLEND_LIGHT_VML = '''<?xml version="1.0"?>
+<vml version="1.0">
+<node-material id="n1" name="m">
+  <fragments>
+    <fragment-output id="f0"><label>color</label><front>f1</front></fragment-output>
+    <fragment-blender id="f1"><type>{blend}</type><data_a>f2</data_a><data_b>f3</data_b></fragment-blender>
+    <fragment-color id="f2"><color>0.5 0.5 0.5</color></fragment-color>
+    <fragment-light id="f3"><type>{light}</type><normal_falloff>0</normal_falloff></fragment-light>
+  </fragments>
+</node-material>
+</vml>
+'''
 
 
 # --------------------------------------------------------------------------- memory

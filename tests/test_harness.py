@@ -25,13 +25,25 @@ def test_a_guarded_run_past_its_time_is_a_hang_and_the_process_goes_on(tmp_path)
     os.mkfifo(tmp_path / "pipe.mat")
     cwd, streams = os.getcwd(), (sys.stdin, sys.stdout, sys.stderr)
     try:
-        run = rs.run_guarded(["lint", "pipe.mat"], cwd=tmp_path, timeout=1)
+        run = rs.run_guarded(["lint", "pipe.mat"], cwd=tmp_path, timeout=0.2)      # 2 s of wall time
     finally:        # a writer that comes and goes ends a wait left on another thread
         _come_and_go(tmp_path / "pipe.mat")
-    assert run.status == "hang" and ("hang", "hang: no result in 1 s") in rs.problems(run), run
+    assert run.status == "hang" and [k for k, _ in rs.problems(run)] == ["hang"], run
     assert os.getcwd() == cwd and (sys.stdin, sys.stdout, sys.stderr) == streams
     (tmp_path / "ok.mat").write_text(rs.GOOD_MAT)
     assert rs.run_guarded(["lint", "ok.mat"], cwd=tmp_path).status == 0       # and the next run is whole
+
+
+@pytest.mark.skipif(not hasattr(signal, "setitimer"), reason="POSIX timers")
+def test_a_guarded_run_that_spins_is_stopped_by_its_cpu_time(tmp_path, monkeypatch):
+    import matc.cli
+
+    def spin(argv):
+        while True:
+            pass
+    monkeypatch.setattr(matc.cli, "_run", spin)
+    run = rs.run_guarded(["lint", "x.mat"], cwd=tmp_path, timeout=0.3)
+    assert run.status == "hang" and [k for k, _ in rs.problems(run)] == ["hang"], run
 
 
 def _come_and_go(fifo) -> None:
