@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 import cli_support
+import robust_support as rs
 from cli_support import matc
 from matc.diagnostics import CODES
 
@@ -584,3 +585,27 @@ def test_running_out_of_memory_is_a_clear_error_naming_the_limit(tmp_path):
     assert r.status == 2 and "internal error" not in err and "Traceback" not in err, err
     assert f"out of memory (this process may use {limit >> 20} MiB: RLIMIT_AS)" in err and "[E901]" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["8.png"]
+
+
+# --------------------------------------------------------------------------- one run's state in one process; arguments no real command line can hold
+
+def test_a_run_in_the_same_process_does_not_inherit_the_last_runs_inputs(tmp_path):
+    """The inputs noted to refuse an output over one are per run: in one
+    process (the fuzzer's worker, a test) a file read before is not an input
+    of the next run, nor is a new file that got its inode number."""
+    (tmp_path / "a.mat").write_text(rs.GOOD_MAT)
+    (tmp_path / "b.mat").write_text(rs.GOOD_MAT)
+    assert rs.run_inprocess(["lint", str(tmp_path / "a.mat")]).status == 0
+    run = rs.run_inprocess(["compile", str(tmp_path / "b.mat"), "-t", "json", "-o", str(tmp_path / "a.mat")])
+    assert run.status == 0, run.text
+
+
+@pytest.mark.parametrize("argv", [["bake", "a\0b", "-o", "o.png"], ["lint", "ok.mat", "--scene", "s\0.json"],
+                                  ["compile", "ok.mat", "-o", "out\0.json"]])
+def test_an_argument_with_a_nul_character_is_a_usage_error(tmp_path, argv):
+    """A real argv cannot hold NUL, but a caller in-process can pass one;
+    os.stat raised ValueError inside click (fuzz_all --seed 4, cli #213)."""
+    (tmp_path / "ok.mat").write_text(rs.GOOD_MAT)
+    run = rs.run_guarded(cwd=tmp_path, argv=argv)
+    rs.assert_kept(run)
+    assert run.status == 2 and "NUL character" in run.text and "[E901]" in run.text, run.text

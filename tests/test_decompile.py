@@ -1,11 +1,17 @@
-"""Decompiling graphs to source: the source compiles back to the same graph."""
+"""Decompiling graphs to source: the source compiles back to the same graph,
+and names the language cannot spell reach the source escaped (matc import)."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import re
 
 import pytest
 from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import robust_support as rs
 
 from matc.ir import fragments as ir
 from matc.backends.decompile import color_text, decompile, decompile_material, number_text, spellable
@@ -315,3 +321,123 @@ def test_import_of_nothing_is_an_error(tmp_path):
     assert r.returncode == 2 and b"no material" in r.stderr
     r = matc("import", str(tmp_path / "missing.vml"))
     assert r.returncode == 2
+
+
+# --------------------------------------------------------------------------- names the language cannot spell, through matc import
+
+#: C0 but newline, DEL and C1: what an imported .mat must never hold raw
+RAW_CONTROL = re.compile("[\x00-\x09\x0b-\x1f\x7f-\x9f]")
+BIDI = re.compile("[\u202a-\u202e\u2066-\u2069]")
+
+
+def _xml_text(s: str) -> str:
+    """``s`` as XML character references (which keep tabs and newlines that
+    raw text in an attribute would not)."""
+    return "".join(c if c.isascii() and c.isalnum() else f"&#{ord(c)};" for c in s)
+
+
+def _named_vml(name: str, material: str | None = None) -> str:
+    """One material, a bitmap and a texture, with ``name`` as every name and
+    string (``material``, when given, as the material's)."""
+    x = _xml_text(name)
+    return ('<?xml version="1.0"?>\n<vml version="1.0">\n'
+            f'<node-material id="n3" name="{_xml_text(material or name)}">\n <fragments>\n'
+            f'  <fragment-output id="f0"><label>{x}</label><front>f1</front></fragment-output>\n'
+            '  <fragment-blender id="f1"><type>VN_M_BLEND_ADD</type><data_a>f2</data_a><data_b>f4</data_b>'
+            '</fragment-blender>\n'
+            f'  <fragment-geometry id="f2"><layer_r>{x}</layer_r><layer_g>a{x}</layer_g><layer_b></layer_b>'
+            '</fragment-geometry>\n'
+            f'  <fragment-texture id="f4"><bitmap>n5</bitmap><mapping>f5</mapping><layer_r>{x}</layer_r>'
+            '</fragment-texture>\n'
+            f'  <fragment-animation id="f5"><label>{x}</label></fragment-animation>\n'
+            ' </fragments>\n</node-material>\n'
+            f'<node-bitmap id="n5" name="{x}"><dimensions>8 8 1</dimensions><layers>'
+            f'<layer-uint8 name="{x}"><tiles><tile tile_x="0" tile_y="0" tile_z="0">{" 7" * 64}</tile></tiles>'
+            '</layer-uint8></layers></node-bitmap>\n</vml>\n')
+
+
+def _named_json(name: str) -> str:
+    frags = [{"id": 1, "fragment": "geometry", "layer_r": name, "layer_g": "", "layer_b": "", "name": name},
+             {"id": 2, "fragment": "animation", "label": name},
+             {"id": 3, "fragment": "blender", "type": "add", "data_a": 1, "data_b": 2, "control": None},
+             {"id": 4, "fragment": "output", "label": name, "front": 3, "back": None}]
+    return json.dumps({"format": "matc-graph", "version": 1, "materials": [{"name": name, "fragments": frags}]})
+
+
+def import_and_compile(tmp_path, kind: str, text: str):
+    """matc import, then matc compile of what it wrote: both keep every
+    promise, and the .mat holds no raw control or bidi character."""
+    src, out = tmp_path / f"in.{kind}", tmp_path / "out.mat"
+    src.write_text(text, encoding="utf-8")
+    out.unlink(missing_ok=True)
+    run = rs.run_inprocess(["import", str(src), "-o", str(out), "--no-bitmaps"])
+    rs.assert_kept(run, len(text))
+    if run.status == 1:     # the graph read has errors (a NUL in a name: E200): lint says so too
+        assert rs.run_inprocess(["lint", str(src)]).status == 1, run.text
+    else:
+        assert run.status == 0, run.text
+    assert "E901" not in run.text, run.text            # it compiles back to the same graph, or says W620
+    mat = out.read_text(encoding="utf-8")
+    assert not RAW_CONTROL.search(mat) and not BIDI.search(mat), repr(mat)
+    assert all(line.startswith("#") or not line.lstrip().startswith("#") for line in mat.split("\n"))
+    back = rs.run_inprocess(["compile", str(out), "--target", "json", "-o", str(tmp_path / "back.json")])
+    assert back.status == 0, back.text
+    return run, mat
+
+
+#: every character an XML 1.0 document can carry (as a character reference)
+XML_CHARS = st.characters(blacklist_categories=("Cs",)).filter(
+    lambda c: c in "\t\n\r" or 0x20 <= ord(c) <= 0xD7FF or 0xE000 <= ord(c) <= 0xFFFD or ord(c) >= 0x10000)
+#: and with every C0 control: what JSON can carry
+JSON_CHARS = st.characters(blacklist_categories=("Cs",))
+#: (names are at most 15 bytes of UTF-8: what the protocol carries)
+HOSTILE = ["a\nb", 'a"b', "a\\b", "\\", '"', "\u0085x", "x\u202ey", "\t", "\r\n", "\u2028", "é名", "\U0001f600",
+           "\x1b]0;t\x07", "a\x00b", "\ufeff", '\\"\n}\n#']
+
+
+@pytest.mark.parametrize("name", HOSTILE, ids=ascii)
+@pytest.mark.parametrize("kind", ["vml", "json"])
+def test_import_of_hostile_names_writes_a_mat_that_compiles(tmp_path, kind, name):
+    if kind == "vml" and any(not (c in "\t\n\r" or ord(c) >= 0x20) for c in name):
+        pytest.skip("XML 1.0 cannot carry C0 controls")
+    run, mat = import_and_compile(tmp_path, kind, (_named_vml if kind == "vml" else _named_json)(name))
+    if not (name.isascii() and name.isidentifier()):
+        assert "W620" in run.text
+
+
+def test_a_material_name_cannot_inject_source_through_the_header(tmp_path):
+    evil = '"\n}\nmaterial injected {\n  output color(front: 1)\n}\n# '
+    run, mat = import_and_compile(tmp_path, "vml", _named_vml("m", material=evil))
+    assert len([line for line in mat.split("\n") if line.startswith("material ")]) == 1, mat
+    assert "material injected {" not in mat.split("\n"), mat
+    assert "W620" in run.text
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                                                  HealthCheck.too_slow])
+@given(name=st.text(XML_CHARS, min_size=1, max_size=12).filter(lambda s: len(s.strip().encode()) <= 14))
+@pytest.mark.slow
+def test_import_of_any_vml_name_compiles_back_or_says_w620(tmp_path, name):
+    import_and_compile(tmp_path, "vml", _named_vml(name))
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                                                  HealthCheck.too_slow])
+@given(name=st.text(JSON_CHARS, min_size=1, max_size=12).filter(lambda s: len(s.encode()) <= 15))
+def test_import_of_any_json_name_compiles_back_or_says_w620(tmp_path, name):
+    import_and_compile(tmp_path, "json", _named_json(name))
+
+
+def test_diagnostics_in_import_headers_are_single_line_comments(tmp_path):
+    """A VML diagnostic quotes the file's text (here a <filtered> that is not a
+    boolean); in the .mat header it stays one comment line."""
+    evil = "x\n}\nmaterial injected {\n  output color(front: 1)\n}\n#"
+    text = _named_vml("m").replace("</fragment-texture>", f"<filtered>{_xml_text(evil)}</filtered></fragment-texture>")
+    (tmp_path / "in.vml").write_text(text)
+    run = rs.run_guarded(cwd=tmp_path, argv=["import", "in.vml", "-o", "out.mat", "--no-bitmaps"])
+    rs.assert_kept(run, len(text))
+    assert run.status == 1 and "E601" in run.text, run.text       # the input's error, written anyway
+    mat = (tmp_path / "out.mat").read_text()
+    assert "E601" in mat and [line for line in mat.split("\n") if line.startswith("material")] == ["material m {"]
+    assert not RAW_CONTROL.search(mat)
+    assert rs.run_guarded(cwd=tmp_path, argv=["compile", "out.mat", "-t", "json", "-o", "back.json"]).status == 0

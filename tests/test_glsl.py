@@ -382,3 +382,17 @@ def test_cli_scene_gives_the_compute_form_its_layers_and_lights(tmp_path):
     assert "s.layer_a = vec3(u);" in r.stdout and "s.layer_c = vec3(0.5);" in r.stdout
     assert "vec4(0.0, 0.0, 2.0, 1.0)" in r.stdout and "vec3(1.0, 0.5, 0.25)" in r.stdout
     assert_glslang_ok(r.stdout, "comp")
+
+
+# --------------------------------------------------------------------------- a complete shader of a graph with two materials of one name
+
+@pytest.mark.parametrize("form", ["fragment", "compute", "points"])
+def test_a_complete_shader_of_an_input_with_two_materials_of_one_name(form):
+    # JSON (and byte streams) may hold two materials of one name; a complete
+    # shader draws the first (fuzz seed 100, json #7397: ValueError).
+    from matc.backends.glsl import emit_glsl
+    from matc.frontend.loader import load_source
+    from matc.ir.fragments import Program
+    m = load_source("material m { output color(front: rgb(1, 0.5, 0.25)) }", "m.mat").materials[0]
+    res = emit_glsl(Program((m, m)), form=form)
+    assert "void main" in res.source

@@ -1,4 +1,5 @@
-"""The JSON back-end: format, schema, lossless doubles, loader diagnostics."""
+"""The JSON back-end: format, schema, lossless doubles, loader diagnostics
+(and JSON of every wrong type at every place, through every command)."""
 from __future__ import annotations
 
 import json
@@ -20,6 +21,9 @@ from matc.ir.fragments import (Alternative, Blender, Color, Light, Material, NO_
                      Output, Program, Span, Texture, View, fragment_key, relink)
 from strategies import materials, programs
 from test_wire import golden_programs
+import robust_support as rs
+
+ROOT = Path(__file__).resolve().parent.parent
 
 GOLDEN = Path(__file__).parent / "golden" / "json"
 SCHEMA_FILE = json_graph.SCHEMA_PATH
@@ -344,3 +348,75 @@ def test_never_raises_on_mutated_documents(data):
         assert d.code == "E503" and d.span is not None and d.span.line >= 1
     if not diags:
         to_json(program)           # whatever loads can be written again
+
+
+# --------------------------------------------------------------------------- JSON of every wrong type at every place
+
+WRONG_VALUES = {"list": [], "object": {}, "string": "x", "empty": "", "int": 7, "negative": -1, "float": 1.5,
+                "huge": 10 ** 30, "bool": True, "null": None, "nested": [[{"a": []}]], "control": "\x1b[2J\x07"}
+GOLDEN_JSON = json.loads((ROOT / "tests/golden/json/program.json").read_text())
+
+
+def _json_places():
+    """Every place in program.json: (label, path of keys)."""
+    places = [("top-level", ())]
+
+    def walk(v, path):
+        if isinstance(v, dict):
+            for k, x in v.items():
+                places.append(("/".join(map(str, path + (k,))), path + (k,)))
+                walk(x, path + (k,))
+        elif isinstance(v, list):
+            for i, x in enumerate(v[:2]):
+                places.append(("/".join(map(str, path + (i,))), path + (i,)))
+                walk(x, path + (i,))
+    walk(GOLDEN_JSON, ())
+    return places
+
+
+def _replaced(path, value):
+    doc = json.loads(json.dumps(GOLDEN_JSON))
+    if not path:
+        return value
+    parent = doc
+    for k in path[:-1]:
+        parent = parent[k]
+    parent[path[-1]] = value
+    return doc
+
+
+def _json_run(tmp_path, doc, command):
+    data = json.dumps(doc).encode()
+    (tmp_path / "w.json").write_bytes(data)
+    argv = {"compile": ["compile", "w.json", "--target", "json"], "lint": ["lint", "w.json", "--format", "sarif"],
+            "import": ["import", "w.json"]}[command]
+    return rs.run_inprocess(argv), len(data)
+
+
+@pytest.mark.parametrize("command", ["compile", "lint", "import"])
+@pytest.mark.parametrize("place", [label for label, _ in _json_places()])
+@pytest.mark.slow
+def test_json_of_every_wrong_type_at_every_place(place, command, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    path = dict(_json_places())[place]
+    for kind, value in WRONG_VALUES.items():
+        run, size = _json_run(tmp_path, _replaced(path, value), command)
+        rs.assert_kept(run, input_bytes=size, names=("w.json",), leak_check=False)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=list(HealthCheck))
+@given(place=st.sampled_from([p for _, p in _json_places()]),
+       value=st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=20),
+                          lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=5), inner,
+                                                                                      max_size=3), max_leaves=8),
+       command=st.sampled_from(["compile", "lint", "import"]))
+@pytest.mark.slow
+def test_json_any_value_anywhere(tmp_path_factory, place, value, command):
+    tmp_path = tmp_path_factory.mktemp("j")
+    cwd = os.getcwd()
+    os.chdir(tmp_path)
+    try:
+        run, size = _json_run(tmp_path, _replaced(place, value), command)
+    finally:
+        os.chdir(cwd)
+    rs.assert_kept(run, input_bytes=size, names=("w.json",), leak_check=False)

@@ -3,7 +3,8 @@
 Each run is a real subprocess (cli_support.process: a stack overflow kills it, not pytest), bounded by a generous
 timeout that only catches hangs; nothing here asserts a duration.  What is
 asserted: a correct result or a diagnostic with a location, never an internal
-error, a traceback or a crashed interpreter."""
+error, a traceback or a crashed interpreter.  The nesting of every reader
+through every command runs in-process, guarded (robust_support.run_guarded)."""
 from __future__ import annotations
 
 import json
@@ -14,6 +15,7 @@ from pathlib import Path
 import pytest
 
 import cli_support
+import robust_support as rs
 from matc.limits import MAX_NESTING
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -318,3 +320,84 @@ def test_deep_work_belongs_to_the_caller_s_run():
     with run_scope():
         run_deep(remember_source, "deep.mat", "text")
         assert source_of("deep.mat") == "text"
+
+
+# --------------------------------------------------------------------------- deep nesting through every reader and command
+
+def _clamps(n):
+    return "material m {\n  output color(front: " + "clamp(" * n + "rgb(1, 1, 1)" + ")" * n + ")\n}\n"
+
+
+def _deep_bytes(n):
+    """A graph of ``n`` nested clamps, as protocol bytes (compiled by matc itself)."""
+    def make(tmp_path):
+        (tmp_path / "src.mat").write_text(_clamps(n))
+        run = rs.run_guarded(cwd=tmp_path, argv=["compile", "src.mat", "--target", "bytes", "-O0", "-o", "deep.bin"], timeout=60)
+        if run.status != 0:
+            pytest.skip(f"matc cannot compile {n} nested clamps to make the input: {run.err[:200]!r}")
+        (tmp_path / "src.mat").unlink()
+        return "deep.bin"
+    return make
+
+
+def _text(name, text):
+    def make(tmp_path):
+        (tmp_path / name).write_text(text)
+        return name
+    return make
+
+
+DEEP_INPUTS = {
+    "mat-min-80000": _text("d.mat", "material m {\n  output color(front: rgb(1,1,1) * " + "min(" * 80000 + "1"
+                           + ", 2)" * 80000 + ")\n}\n"),
+    "mat-min-1600": _text("d.mat", "material m {\n  output color(front: rgb(1,1,1) * " + "min(" * 1600 + "1"
+                          + ", 2)" * 1600 + ")\n}\n"),
+    "mat-parens-at-limit": _text("d.mat", "material m {\n  output color(front: rgb(1,1,1) * " + "(" * MAX_NESTING
+                                 + "1" + ")" * MAX_NESTING + ")\n}\n"),
+    "mat-clamps-2000": _text("d.mat", _clamps(2000)),
+    "mat-chain-20000": _text("d.mat", "material m {\n  x0 = rgb(1, 1, 1)\n" + "".join(
+        f"  x{i} = x{i - 1} * x{i - 1}\n" for i in range(1, 20000)) + "  output color(front: x19999)\n}\n"),
+    "json-arrays-100000": _text("d.json", '{"format": "matc-graph", "version": 1, "materials": '
+                                + "[" * 100000 + "]" * 100000 + "}"),
+    "json-objects-100000": _text("d.json", '{"format": "matc-graph", "version": 1, "materials": [{"name": "m", '
+                                 '"fragments": [{"id": 1, "fragment": "color", "red": ' + '{"a": ' * 100000 + "0"
+                                 + "}" * 100000 + "}]}]}"),
+    "vml-elements-100000": _text("d.vml", '<?xml version="1.0"?><vml version="1.0">' + "<a>" * 100000
+                                 + "</a>" * 100000 + "</vml>"),
+    "bytes-clamps-200": _deep_bytes(200),
+    "bytes-clamps-5000": _deep_bytes(5000),
+}
+DEEP_COMMANDS = {"compile-json": ["compile", "P", "--target", "json"], "compile-glsl": ["compile", "P", "--target",
+                                                                                        "glsl"],
+                 "lint": ["lint", "P"], "import": ["import", "P"], "fmt-check": ["fmt", "--check", "P"],
+                 "bake": ["bake", "P", "-o", "o.png", "--size", "2", "-q"]}
+
+
+@pytest.mark.parametrize("command", list(DEEP_COMMANDS))
+@pytest.mark.parametrize("case", list(DEEP_INPUTS))
+@pytest.mark.slow
+def test_deep_nesting_is_handled_or_refused_with_a_diagnostic(case, command, tmp_path):
+    if command == "fmt-check" and not case.startswith("mat-"):
+        pytest.skip("fmt reads matc source only")
+    path = DEEP_INPUTS[case](tmp_path)
+    size = (tmp_path / path).stat().st_size
+    argv = [path if a == "P" else a for a in DEEP_COMMANDS[command]]
+    before = rs.snapshot(tmp_path)
+    # 80,000 levels take fmt 14 s on a quiet 2-core machine: the guard is for runs that never end
+    run = rs.run_guarded(cwd=tmp_path, argv=argv, timeout=120)
+    rs.assert_kept(run, input_bytes=size, names=(path,))
+    assert not rs.touched(before, rs.snapshot(tmp_path), ("o.png",))
+
+
+# --------------------------------------------------------------------------- the deep stack under an address-space limit
+
+@pytest.mark.parametrize("argv", [["lint", "m.mat"], ["compile", "m.mat", "-t", "json", "-o", "out.json"],
+                                  ["fmt", "--check", "m.mat"]])
+def test_under_an_address_space_limit_the_deep_stack_gives_way(tmp_path, argv):
+    """A 512 MiB thread stack cannot be mapped under ``ulimit -v`` of a few
+    hundred MiB (nor in a child forked from a large test process): that was
+    RuntimeError "can't start new thread" for every command, lint included."""
+    (tmp_path / "m.mat").write_text(rs.GOOD_MAT)
+    run = rs.run_subprocess(argv, cwd=tmp_path, memory_bytes=450 << 20)    # a fresh process: its own size
+    rs.assert_kept(run)
+    assert run.status == 0, run.text

@@ -1,6 +1,9 @@
 """Hostile inputs: file kinds, sizes, empty files, and imports that try to read
 outside the project.  Every case ends in a diagnostic (E112, E103) and a clean
-exit status, never a hang, a traceback or a file read that should not be."""
+exit status, never a hang, a traceback or a file read that should not be.
+Every command that reads materials meets every hostile kind of input file
+(robust_support.READING x HOSTILE_INPUTS), each run guarded
+(robust_support.run_guarded: a hang or a runaway allocation fails one test)."""
 from __future__ import annotations
 
 import os
@@ -15,11 +18,13 @@ from pathlib import Path
 import pytest
 
 import cli_support
+import robust_support as rs
 from matc import limits
 
 from matc.system import inputs
 from matc.compiler import lint_paths
 from matc.system.inputs import ReadError, read_file
+from matc.limits import MAX_TEXT_BYTES
 
 ROOT = Path(__file__).resolve().parent.parent
 COMMANDS = ["lint", "compile", "fmt", "import"]
@@ -591,3 +596,130 @@ def test_a_byte_order_mark_in_a_scene_and_a_manifest_is_skipped(tmp_path):
     with pytest.raises(MatcError) as e:      # read as TOML: it says what TOML lacks, not "not valid TOML"
         read_manifest(str(manifest))
     assert "no [build] table" in e.value.diagnostics[0].message
+
+
+# --------------------------------------------------------------------------- every command that reads materials x every hostile kind of input file
+
+def _make_dir(tmp):
+    (tmp / "dir.mat").mkdir()
+    return "dir.mat"
+
+
+def _make_fifo_with_writer(tmp):
+    """A FIFO whose writer comes later: read as cat reads it (a FIFO with no
+    writer is waited for until a signal: test_robust_inputs.py)."""
+    if not rs.make_fifo(tmp / "pipe.mat"):
+        return None
+    _write_each_time_read(tmp / "pipe.mat", rs.GOOD_MAT.encode())
+    return "pipe.mat"
+
+
+def _make_null_device(tmp):
+    return "null.mat" if rs.make_device(tmp / "null.mat", "null") else None
+
+
+def _make_zero_device(tmp):
+    return "zero.mat" if rs.make_device(tmp / "zero.mat", "zero") else None
+
+
+def _make_environ_link(tmp):
+    if not Path("/proc/self/environ").exists():
+        return None
+    os.symlink("/proc/self/environ", tmp / "env.mat")
+    return "env.mat"
+
+
+def _make_environ(tmp):
+    return "/proc/self/environ" if Path("/proc/self/environ").exists() else None
+
+
+def _make_empty(tmp):
+    (tmp / "empty.mat").write_bytes(b"")
+    return "empty.mat"
+
+
+def _make_huge(tmp):
+    rs.make_sparse(tmp / "huge.mat", MAX_TEXT_BYTES + 1)
+    return "huge.mat"
+
+
+def _make_bad_name(tmp):
+    p = rs.non_utf8_name(tmp)
+    if p is None:
+        return None
+    with open(os.fsencode(p), "w") as f:
+        f.write(rs.GOOD_MAT)
+    return os.path.basename(p)
+
+
+def _make_controls(tmp):
+    (tmp / "ctrl.mat").write_text('// \x1b]0;title\x07 \x1b[2J\n'
+                                  'material m {\n  g = geometry("\x1b[31mred\x9b\u202e")\n'
+                                  '  output color(front: g * rgb(1, 1, 1) \x07)\n}\n\x1b[0m\n')
+    return "ctrl.mat"
+
+
+#: name -> (maker, must the command refuse it)
+HOSTILE_INPUTS = {
+    "directory": (_make_dir, True), "fifo-with-writer": (_make_fifo_with_writer, False), "char-device-null": (_make_null_device, True),
+    "char-device-zero": (_make_zero_device, True), "symlink-to-proc-environ": (_make_environ_link, True),
+    "proc-self-environ": (_make_environ, True), "empty": (_make_empty, False), "past-max-text-bytes": (_make_huge, True),
+    "non-utf8-name": (_make_bad_name, False), "control-characters": (_make_controls, False),
+}
+
+
+def _write_each_time_read(path: Path, data: bytes, seconds: float = 120.0):
+    """Write ``data`` into the FIFO each time a reader has it open, for
+    ``seconds`` (a loaded machine may take many seconds to start the run, and
+    a hung run is retried in a fresh interpreter, which must find a writer too)."""
+    def go():
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline and path.exists():
+            try:
+                fd = os.open(path, os.O_WRONLY | os.O_NONBLOCK)
+            except OSError:                 # ENXIO: nobody is reading it yet
+                time.sleep(0.05)
+                continue
+            os.set_blocking(fd, True)
+            try:
+                os.write(fd, data)
+            except OSError:
+                pass
+            os.close(fd)
+            time.sleep(0.2)                 # the reader sees the end before a next writer opens
+    threading.Thread(target=go, daemon=True).start()
+
+
+@pytest.mark.parametrize("hostile", list(HOSTILE_INPUTS))
+@pytest.mark.parametrize("command", list(rs.READING))
+@pytest.mark.slow
+def test_reading_a_hostile_input_keeps_every_promise(command, hostile, tmp_path):
+    make, refuse = HOSTILE_INPUTS[hostile]
+    if hostile == "directory" and command.startswith("lint"):
+        refuse = False          # lint walks a directory (an empty one: a warning, exit 0), as ruff does
+    path = make(tmp_path)
+    if path is None:
+        pytest.skip(f"cannot make a {hostile} here")
+    argv, outputs, text = rs.reading_argv(command, path)
+    if hostile in ("directory", "char-device-null", "char-device-zero",
+                   "symlink-to-proc-environ", "proc-self-environ", "past-max-text-bytes"):
+        outputs = [o for o in outputs if o != path]       # fmt must not rewrite what is not a regular file
+    if hostile == "fifo-with-writer":    # the test's writer moves its times; it must stay a FIFO
+        outputs = [*outputs, path]
+    before = rs.snapshot(tmp_path)
+    run = rs.run_guarded(cwd=tmp_path, argv=argv, memory=2 << 30)
+    if hostile == "fifo-with-writer":
+        assert stat.S_ISFIFO((tmp_path / path).lstat().st_mode), f"{argv}: the FIFO was replaced"
+    rs.assert_kept(run, text_stdout=text, names=(path, os.path.basename(path)), refuse=refuse)
+    assert not rs.touched(before, rs.snapshot(tmp_path), outputs)
+
+
+@pytest.mark.slow
+def test_a_hostile_input_through_a_real_process(tmp_path):
+    """A handful through `python -m matc` itself: real descriptors, real argv."""
+    rs.make_sparse(tmp_path / "huge.mat", MAX_TEXT_BYTES + 1)
+    (tmp_path / "d.mat").mkdir()
+    for argv in (["lint", "huge.mat"], ["compile", "d.mat"], ["fmt", "--check", "d.mat"],
+                 ["import", "/proc/self/environ"]):
+        run = rs.run_subprocess(argv, cwd=tmp_path, memory_bytes=2 << 30)
+        rs.assert_kept(run, names=(argv[-1],), refuse=True)

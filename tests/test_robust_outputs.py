@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 
 import cli_support
+import robust_support as rs
 
 ROOT = Path(__file__).resolve().parent.parent
 MARBLE = ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat"
@@ -610,3 +611,131 @@ def test_a_file_one_run_read_may_be_the_next_run_s_output(tmp_path):
         note_input(str(src))                        # outside a run: nothing is kept
         guard_outputs([str(src)], [])
     Context().run(two_runs)
+
+
+# --------------------------------------------------------------------------- every command that writes x every hostile kind of output path
+
+#: name -> argv writing to O (the input is good.mat), output extension
+WRITING = {
+    "compile": (["compile", "good.mat", "--target", "json", "-o", "O"], ".json"),
+    "lint": (["lint", "good.mat", "--format", "json", "-o", "O"], ".json"),
+    "import": (["import", "good.mat", "-o", "O"], ".mat"),
+    "bake": (["bake", "good.mat", "-o", "O", "--size", "2", "-q"], ".png"),
+    "preview": (["preview", "good.mat", "-o", "O", "--size", "4", "--samples", "1"], ".png"),
+}
+
+
+def _no_temp_files(tmp_path):
+    left = [p.name for p in tmp_path.rglob("*") if p.name.startswith(".") or ".tmp" in p.name]
+    assert not left, f"temporary files left: {left}"
+
+
+def _write(tmp_path, command, out):
+    argv, _ = WRITING[command]
+    (tmp_path / "good.mat").write_text(rs.GOOD_MAT)
+    return rs.run_guarded(cwd=tmp_path, argv=[out if a == "O" else a for a in argv])
+
+
+@pytest.mark.parametrize("command", list(WRITING))
+def test_output_over_the_input_is_refused_and_the_input_kept(command, tmp_path):
+    run = _write(tmp_path, command, "good.mat")
+    rs.assert_kept(run)
+    assert (tmp_path / "good.mat").read_text() == rs.GOOD_MAT
+    assert run.status == 2, run.err
+    _no_temp_files(tmp_path)
+
+
+@pytest.mark.parametrize("command", list(WRITING))
+def test_output_a_directory_is_refused(command, tmp_path):
+    (tmp_path / ("d" + WRITING[command][1])).mkdir()
+    run = _write(tmp_path, command, "d" + WRITING[command][1])
+    rs.assert_kept(run, names=("d" + WRITING[command][1],))
+    assert run.status == 2
+    assert list((tmp_path / ("d" + WRITING[command][1])).iterdir()) == []
+    _no_temp_files(tmp_path)
+
+
+@pytest.mark.parametrize("command", list(WRITING))
+def test_output_a_device_is_written_through_or_refused_never_replaced(command, tmp_path):
+    name = "null" + WRITING[command][1]
+    if rs.make_device(tmp_path / name, "null") is None:
+        pytest.skip("cannot make a device node here (not root)")
+    rdev = (tmp_path / name).lstat().st_rdev
+    run = _write(tmp_path, command, name)
+    rs.assert_kept(run)
+    st_ = (tmp_path / name).lstat()
+    assert stat.S_ISCHR(st_.st_mode) and st_.st_rdev == rdev, "the device node was replaced"
+    assert run.status in (0, 2)
+    _no_temp_files(tmp_path)
+
+
+@pytest.mark.parametrize("command", list(WRITING))
+def test_output_a_fifo_is_written_through_or_refused_never_replaced(command, tmp_path):
+    name = "pipe" + WRITING[command][1]
+    rs.make_fifo(tmp_path / name)
+    reader = os.open(tmp_path / name, os.O_RDONLY | os.O_NONBLOCK)   # a reader, so a writer does not block
+    try:
+        run = _write(tmp_path, command, name)
+    finally:
+        os.close(reader)
+    rs.assert_kept(run)
+    assert stat.S_ISFIFO((tmp_path / name).lstat().st_mode), "the FIFO was replaced"
+    assert run.status in (0, 2)
+    _no_temp_files(tmp_path)
+
+
+@pytest.mark.parametrize("command", list(WRITING))
+def test_output_a_symlink_keeps_the_link(command, tmp_path):
+    ext = WRITING[command][1]
+    (tmp_path / ("target" + ext)).write_bytes(b"old")
+    os.symlink("target" + ext, tmp_path / ("link" + ext))
+    run = _write(tmp_path, command, "link" + ext)
+    rs.assert_kept(run)
+    link = tmp_path / ("link" + ext)
+    assert link.is_symlink() and os.readlink(link) == "target" + ext, "the symlink was replaced"
+    assert run.status in (0, 2)
+    _no_temp_files(tmp_path)
+
+
+@pytest.mark.parametrize("command", list(WRITING))
+def test_rewriting_an_output_keeps_its_mode(command, tmp_path):
+    out = tmp_path / ("out" + WRITING[command][1])
+    out.write_bytes(b"old")
+    out.chmod(0o600)
+    run = _write(tmp_path, command, out.name)
+    rs.assert_kept(run)
+    assert run.status == 0, run.err
+    assert stat.S_IMODE(out.stat().st_mode) == 0o600
+    _no_temp_files(tmp_path)
+
+
+# --------------------------------------------------------------------------- broken standard streams, through every command that writes to stdout
+
+BROKEN_STDOUT = {"compile": ["compile", "good.mat", "--target", "json"],
+                 "lint": ["lint", "good.mat", "--format", "json"]}
+
+
+def _one_line_reason(run):
+    err = run.err.decode("utf-8", "replace").strip()
+    assert run.status == 2, f"{run.argv}: status {run.status}: {err}"
+    assert "Traceback" not in err and "internal error" not in err, err
+    assert err and len(err.splitlines()) == 1, f"not a one-line reason: {err!r}"
+
+
+@pytest.mark.parametrize("command", list(BROKEN_STDOUT))
+@pytest.mark.slow
+def test_stdout_closed(command, tmp_path):
+    (tmp_path / "good.mat").write_text(rs.GOOD_MAT)
+    run = rs.run_subprocess(BROKEN_STDOUT[command], cwd=tmp_path, stdout=None, preexec=lambda: os.close(1))
+    _one_line_reason(run)
+
+
+@pytest.mark.parametrize("command", list(BROKEN_STDOUT))
+@pytest.mark.slow
+def test_stdout_a_full_device(command, tmp_path):
+    (tmp_path / "good.mat").write_text(rs.GOOD_MAT)
+    if rs.make_device(tmp_path / "full", "full") is None:
+        pytest.skip("cannot make a device node here (not root)")
+    with open(tmp_path / "full", "wb") as full:
+        run = rs.run_subprocess(BROKEN_STDOUT[command], cwd=tmp_path, stdout=full)
+    _one_line_reason(run)

@@ -5,7 +5,8 @@ Each test asserts what the user sees: a diagnostic with a location, an exit
 status of 0, 1 or 2, never an exception.  Commands run in-process through
 click's runner (an exception escaping a command is a test failure, not a
 ``matc: internal error`` line), except where a resource limit needs a process
-of its own."""
+of its own.  Undefined enum values and huge number literals go through every
+reader and every report format."""
 from __future__ import annotations
 
 import copy
@@ -32,6 +33,8 @@ from matc.frontend.loader import load_source
 from matc.readers.vml import load_vml_scene
 from matc.limits import MAX_BITMAP_TEXELS, MAX_VML_BITMAP_VALUES
 from matc.passes.validate import validate
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def _samples() -> Path:
@@ -530,3 +533,142 @@ def test_a_vml_bitmap_of_no_texels_is_e700_not_an_internal_error(tmp_path):
                       timeout=120)
     assert r.status == 1 and "E700" in r.text and "internal error" not in r.text, r.text
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.vml"]
+
+
+# --------------------------------------------------------------------------- undefined enum values through every reader
+
+def _golden_lines(name):
+    lines = []
+    for line in (ROOT / "tests/golden/wire" / name).read_text().splitlines():
+        code, _, comment = line.partition("#")
+        fields = code.replace("|", " ").split()
+        if fields:
+            lines.append((fields, line.split("  # ", 1)[-1] if "  # " in line else ""))
+    return lines
+
+
+def _bytes_with(kind: str, index: int, value: int) -> bytes:
+    """A golden stream with field ``index`` of its first ``kind`` fragment set to ``value``."""
+    for golden in sorted((ROOT / "tests/golden/wire").glob("*.hex")):
+        lines = _golden_lines(golden.name)
+        hit = next((k for k, (_, c) in enumerate(lines) if re.match(rf"#\d+ {kind} type=", c)), None)
+        if hit is not None:
+            fields = list(lines[hit][0])
+            fields[index] = f"{value:02x}"
+            lines[hit] = (fields, "")
+            return bytes.fromhex("".join("".join(f) for f, _ in lines))
+    pytest.skip(f"no golden stream has a {kind}")
+
+
+ENUM_BYTES = {"blender-7": ("blender", 4, 7), "blender-9": ("blender", 4, 9), "light-128": ("light", 4, 128),
+              "ramp-channel-93": ("ramp", 5, 93), "ramp-type-3": ("ramp", 4, 3), "noise-7": ("noise", 4, 7)}
+
+
+def _json_with(kind: str, key: str, value):
+    for golden in sorted((ROOT / "tests/golden/json").glob("*.json")):
+        doc = json.loads(golden.read_text())
+        for m in doc.get("materials", []):
+            for f in m.get("fragments", []):
+                if f.get("fragment") == kind and key in f:
+                    f[key] = value
+                    return json.dumps(doc).encode()
+    pytest.skip(f"no golden JSON has a {kind} with {key}")
+
+
+ENUM_JSON = {"blender-7": ("blender", "type", 7), "blender-bogus": ("blender", "type", "bogus"),
+             "ramp-channel-93": ("ramp", "channel", 93), "ramp-type-bogus": ("ramp", "type", "wobbly"),
+             "noise-7": ("noise", "type", 7), "light-128": ("light", "type", 128)}
+
+ENUM_VML_CASES = {"blend-bogus": ("VN_M_BLEND_BOGUS", "VN_M_LIGHT_DIRECT"), "blend-7": ("7", "VN_M_LIGHT_DIRECT"),
+                  "light-128": ("VN_M_BLEND_MULTIPLY", "128"), "light-bogus": ("VN_M_BLEND_MULTIPLY", "VN_M_LIGHT_X")}
+ENUM_MAT = {"noise": "material m { output color(front: noise(bogus, 1)) }\n",
+            "light": "material m { output color(front: light(sideways)) }\n",
+            "ramp-channel": "material m { output color(front: ramp(0.5, channel: purple) { 0: rgb(0,0,0) 1: rgb(1,1,1) }) }\n",
+            "ramp-mode": "material m { output color(front: ramp(0.5, mode: wobbly) { 0: rgb(0,0,0) 1: rgb(1,1,1) }) }\n"}
+ENUM_COMMANDS = {"compile": ["compile", "P", "--target", "json"], "lint": ["lint", "P"], "import": ["import", "P"],
+                 "bake": ["bake", "P", "-o", "o.png", "--size", "2", "-q"]}
+
+
+def _enum_inputs():
+    for k, (kind, idx, v) in ENUM_BYTES.items():
+        yield f"bytes-{k}", "e.bin", lambda kind=kind, idx=idx, v=v: _bytes_with(kind, idx, v)
+    for k, (kind, key, v) in ENUM_JSON.items():
+        yield f"json-{k}", "e.json", lambda kind=kind, key=key, v=v: _json_with(kind, key, v)
+    for k, (b, l_) in ENUM_VML_CASES.items():
+        yield f"vml-{k}", "e.vml", lambda b=b, l_=l_: rs.BLEND_LIGHT_VML.format(blend=b, light=l_).encode()
+    for k, src in ENUM_MAT.items():
+        yield f"mat-{k}", "e.mat", lambda src=src: src.encode()
+
+
+ENUM_INPUTS = {name: (file, make) for name, file, make in _enum_inputs()}
+
+
+@pytest.mark.parametrize("command", list(ENUM_COMMANDS))
+@pytest.mark.parametrize("case", list(ENUM_INPUTS))
+def test_an_undefined_enum_value_is_a_located_error(case, command, tmp_path):
+    file, make = ENUM_INPUTS[case]
+    data = make()
+    (tmp_path / file).write_bytes(data)
+    argv = [file if a == "P" else a for a in ENUM_COMMANDS[command]]
+    run = rs.run_guarded(cwd=tmp_path, argv=argv)
+    rs.assert_kept(run, input_bytes=len(data), text_stdout=True)
+    assert run.status == 1, f"{argv}: status {run.status}\n{run.err.decode('utf-8', 'replace')}"
+    assert rs.LOCATION.search(run.text), f"no location in\n{run.text}"
+
+
+# --------------------------------------------------------------------------- huge number literals through every reader and report format
+
+HUGE = {"digits": "9" * 400, "exponent": "1e999"}
+
+
+def _huge_input(kind: str, n: str) -> str:
+    """A material of ``kind`` with the literal ``n`` wherever a number goes,
+    node ids and bitmap sizes included (int(inf) raised OverflowError there)."""
+    if kind == "mat":
+        return ("material m {\n  g = geometry(\"map_u\", \"map_v\")\n"
+                f"  t = texture({n}, g)\n  l = light(direct, falloff: {n}, brdf: {n})\n"
+                f"  c = clamp(g * {n}, -{n}, {n})\n  r = ramp(g) {{\n    {n}: {n}\n    0: 1\n  }}\n"
+                "  output color(front: t + l + c + r)\n}\n")
+    if kind == "json":
+        frags = [f'{{"id": 1, "fragment": "texture", "bitmap": {n}, "mapping": 2, "layer_r": "", '
+                 f'"layer_g": "", "layer_b": "", "filtered": true}}',
+                 f'{{"id": 2, "fragment": "color", "red": {n}, "green": 0, "blue": 0}}',
+                 '{"id": 3, "fragment": "output", "label": "color", "front": 1, "back": null}']
+        return ('{"format": "matc-graph", "version": 1, "materials": [{"name": "m", "fragments": [\n'
+                + ",\n".join(frags) + "\n]}]}\n")
+    return ('<?xml version="1.0"?>\n<vml version="1.0">\n<node-material id="n3" name="m">\n <fragments>\n'
+            '  <fragment-output id="f0"><label>color</label><front>f1</front></fragment-output>\n'
+            '  <fragment-texture id="f1"><bitmap>n7</bitmap><mapping>f2</mapping></fragment-texture>\n'
+            f'  <fragment-color id="f2"><color>{n} 0 1</color></fragment-color>\n'
+            f'  <fragment-light id="f4"><type>{n}</type><normal_falloff>{n}</normal_falloff></fragment-light>\n'
+            ' </fragments>\n</node-material>\n'
+            f'<node-bitmap id="n7" name="b"><dimensions>{n} 8 1</dimensions></node-bitmap>\n'
+            f'<node-bitmap id="n8" name="c"><dimensions>8 8 1</dimensions><layers><layer-uint8 name="color_r">'
+            f'<tiles><tile tile_x="{n}" tile_y="0" tile_z="0">1</tile></tiles></layer-uint8></layers></node-bitmap>\n'
+            '</vml>\n')
+
+
+@pytest.mark.parametrize("kind", ["mat", "json", "vml"])
+@pytest.mark.parametrize("literal", list(HUGE))
+@pytest.mark.parametrize("argv", [["lint", "--format", f] for f in ("text", "json", "sarif", "github")]
+                         + [["compile", "--target", t, "-o", "out"] for t in ("json", "glsl", "bytes")]
+                         + [["import", "-o", "out.mat"], ["fmt", "--check"]],
+                         ids=lambda a: " ".join(a[:3]))
+def test_huge_number_literals_in_every_input_and_output_format(tmp_path, kind, literal, argv):
+    if argv[0] == "fmt" and kind != "mat":
+        pytest.skip("fmt reads .mat only")
+    text = _huge_input(kind, HUGE[literal])
+    (tmp_path / f"in.{kind}").write_text(text)
+    run = rs.run_guarded(cwd=tmp_path, argv=argv[:1] + [f"in.{kind}"] + argv[1:])
+    rs.assert_kept(run, len(text), text_stdout=argv[0] != "compile")
+    assert run.status in (1, 2) if argv[0] != "import" else run.status in (0, 1), run.text
+    if argv[0] == "lint" and argv[2] in ("json", "sarif"):
+        doc = json.loads(run.out)
+        if argv[2] == "json":
+            assert doc["counts"]["error"] >= 1 and any(d["location"] for d in doc["diagnostics"])
+        else:
+            results = doc["runs"][0]["results"]
+            assert results and all(r["locations"][0]["physicalLocation"]["region"]["startLine"] >= 1
+                                   for r in results if "locations" in r)
+    if argv[0] == "lint" and argv[2] == "text":
+        assert rs.located(run, "E102") or rs.located(run, "E107") or rs.located(run, "E503") or rs.located(run, "E601"), run.text

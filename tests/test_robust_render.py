@@ -1,6 +1,8 @@
 """Rendering diagnostics safely and boundedly: no file is read to draw a
 caret, excerpts are windows of a bounded size, every format escapes control
-characters, and no input can make an unbounded report."""
+characters, and no input can make an unbounded report: control characters
+in every message field, and names that hold them in every JSON, GLSL, IR and
+report matc writes."""
 from __future__ import annotations
 
 import json
@@ -377,3 +379,132 @@ def test_emit_ir_prints_a_pass_that_changed_nothing_in_one_line(tmp_path):
     assert r.status == 0, r.text
     assert b";; m after prune\n(unchanged)\n" in r.out
     assert not rs.problems(r, len(text))
+
+
+# --------------------------------------------------------------------------- control characters in every message field
+
+CONTROL = "\x1b]0;t\x07\x1b[2J\x9b\u202e"
+CONTROL_INPUTS = {
+    "mat-string": ("c.mat", f'material m {{\n  output color(front: geometry("{CONTROL}"))\n}}\n'),
+    "mat-label": ("c.mat", f'material m {{\n  output "{CONTROL}"(front: rgb(1, 1, 1))\n}}\n'),
+    "mat-import": ("c.mat", f'import "{CONTROL}"\n' + rs.GOOD_MAT),
+    "mat-stray": ("c.mat", f"material m {{\n  output color(front: rgb(1, 1, 1)) {CONTROL}\n}}\n"),
+    "json-name": ("c.json", json.dumps({"format": "matc-graph", "version": 1, "materials": [
+        {"name": CONTROL, "fragments": [{"id": 1, "fragment": "color", "red": CONTROL}]}]}, ensure_ascii=False)),
+    "json-key": ("c.json", json.dumps({"format": "matc-graph", "version": 1, CONTROL: 1, "materials": []},
+                                      ensure_ascii=False)),
+    "vml-name": ("c.vml", rs.BLEND_LIGHT_VML.format(blend="VN_M_BLEND_MULTIPLY", light="VN_M_LIGHT_DIRECT")
+                 .replace('name="m"', f'name="{CONTROL}"').replace("<front>f1", f"<front>{CONTROL}")),
+    "vml-tag": ("c.vml", rs.BLEND_LIGHT_VML.format(blend="VN_M_BLEND_MULTIPLY", light="VN_M_LIGHT_DIRECT")
+                .replace("</fragments>", "<fragment-\x1b[2Jx/></fragments>")),
+}
+
+
+@pytest.mark.parametrize("command", ["compile-json", "compile-glsl", "lint-text", "lint-json", "lint-sarif",
+                                     "lint-github", "import", "fmt-check"])
+@pytest.mark.parametrize("case", list(CONTROL_INPUTS))
+def test_control_characters_are_printed_escaped(case, command, tmp_path, monkeypatch):
+    if command == "fmt-check" and not case.startswith("mat-"):
+        pytest.skip("fmt reads matc source only")
+    monkeypatch.chdir(tmp_path)
+    name, text = CONTROL_INPUTS[case]
+    (tmp_path / name).write_bytes(text.encode("utf-8"))
+    argv, _, _ = rs.reading_argv(command, name)
+    run = rs.run_inprocess(argv)
+    rs.assert_kept(run, input_bytes=len(text), names=(name,), leak_check=False)
+
+
+# --------------------------------------------------------------------------- names with control characters in the JSON, GLSL, IR and reports matc writes
+
+#: names with every kind of character a terminal may act on, and printable non-ASCII
+SHOWN_RAW = re.compile("[\x00-\x09\x0b-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069\u2028\u2029\ufeff\u200b-\u200f]")
+NAMES = ["c1\x85\x9b", "bi\u202edi\u2066", "del\x7f", "esc\x1b[2J", "nl\n}x", "sep\u2028", "tag\U000e0041",
+         "é名\U0001f600"]
+
+
+def _names_json() -> str:
+    frags = []
+    for i, n in enumerate(NAMES):
+        frags.append({"id": i + 1, "fragment": "geometry", "layer_r": n, "layer_g": "", "layer_b": "",
+                      "name": n})
+    frags.append({"id": len(NAMES) + 1, "fragment": "animation", "label": NAMES[0]})
+    total = len(NAMES) + 2
+    for k in range(len(NAMES)):
+        frags.append({"id": total + k, "fragment": "blender", "type": "add",
+                      "data_a": (total + k - 1) if k else len(NAMES) + 1, "data_b": k + 1, "control": None})
+    frags.append({"id": total + len(NAMES), "fragment": "output", "label": "color",
+                  "front": total + len(NAMES) - 1, "back": None})
+    return json.dumps({"format": "matc-graph", "version": 1,
+                       "materials": [{"name": NAMES[0] + NAMES[1], "fragments": frags}]})
+
+
+def _assert_nothing_raw(data: bytes, what: str):
+    text = data.decode("utf-8")
+    m = SHOWN_RAW.search(text)
+    assert m is None, f"{what}: raw {m.group()!r} in {text[max(0, m.start() - 60):m.end() + 20]!r}"
+
+
+def test_compile_json_escapes_controls_and_bidi_and_keeps_the_names(tmp_path):
+    (tmp_path / "n.json").write_text(_names_json())
+    run = rs.run_guarded(cwd=tmp_path, argv=["compile", "n.json", "-t", "json", "-o", "out.json"])
+    rs.assert_kept(run)
+    assert run.status == 0, run.text
+    data = (tmp_path / "out.json").read_bytes()
+    _assert_nothing_raw(data, "compile --target json")
+    assert "é名\U0001f600" in data.decode()                          # printable text stays readable
+    doc = json.loads(data)
+    assert {f.get("layer_r") for f in doc["materials"][0]["fragments"]} >= set(NAMES)   # same meaning
+    assert doc["materials"][0]["name"] == NAMES[0] + NAMES[1]
+    # and it reads back as the same graph
+    back = rs.run_guarded(cwd=tmp_path, argv=["compile", "out.json", "-t", "json", "-o", "again.json"])
+    assert back.status == 0 and (tmp_path / "again.json").read_bytes() == data, back.text
+
+
+def test_emit_ir_escapes_names_too(tmp_path):
+    (tmp_path / "n.json").write_text(_names_json())
+    run = rs.run_guarded(cwd=tmp_path, argv=["compile", "n.json", "-t", "json", "-o", "out.json", "--emit", "ir"])
+    rs.assert_kept(run)
+    _assert_nothing_raw(run.out + run.err, "--emit ir")
+
+
+@pytest.mark.parametrize("fmt", ["json", "sarif", "text", "github"])
+def test_lint_reports_of_names_hold_no_raw_controls(tmp_path, fmt):
+    (tmp_path / "n.json").write_text(_names_json())
+    run = rs.run_guarded(cwd=tmp_path, argv=["lint", "n.json", "--format", fmt, "--fail-on", "never"])
+    rs.assert_kept(run)
+    _assert_nothing_raw(run.out + run.err, f"lint --format {fmt}")
+    if fmt in ("json", "sarif"):
+        json.loads(run.out)
+
+
+@pytest.mark.parametrize("form", ["functions", "fragment", "compute"])
+def test_glsl_from_hostile_names_is_ascii_and_valid(tmp_path, form):
+    from glsl_support import assert_glslang_all_ok, functions_harness
+    (tmp_path / "n.json").write_text(_names_json())
+    (tmp_path / "s.json").write_text(json.dumps({"layers": {n: "u" for n in NAMES}}))   # the compute form's
+    run = rs.run_guarded(cwd=tmp_path, argv=["compile", "n.json", "-t", "glsl", "--glsl-form", form, "-o", "out.glsl",
+                            "--interface-out", "iface.json", "--scene", "s.json"])
+    rs.assert_kept(run)
+    assert run.status == 0, run.text
+    src = (tmp_path / "out.glsl").read_bytes()
+    assert src.isascii(), [line for line in src.split(b"\n") if not line.isascii()][:3]
+    _assert_nothing_raw(src, "GLSL")
+    text = src.decode()
+    assert not any(line.strip().startswith("}x") for line in text.split("\n"))   # a newline ended no comment
+    _assert_nothing_raw((tmp_path / "iface.json").read_bytes(), "--interface-out")
+    json.loads((tmp_path / "iface.json").read_text())
+    if form == "functions":
+        names = re.findall(r"^vec3 (matc_\w+)\(MatcSurface s\)$", text, re.M)
+        assert_glslang_all_ok([functions_harness(text, "450", names)], "frag")
+    else:
+        assert_glslang_all_ok([text], "frag" if form == "fragment" else "comp")
+
+
+def test_bench_json_holds_no_raw_controls(tmp_path):
+    name = "b\x85\u202e\x7f.mat"
+    (tmp_path / name).write_text(rs.GOOD_MAT)
+    run = rs.run_guarded(cwd=tmp_path, argv=["bench", name, "--format", "json", "--sizes", "4", "--samples", "1"], timeout=120)
+    rs.assert_kept(run)
+    assert run.status == 0, run.text
+    _assert_nothing_raw(run.out, "bench --json")
+    assert json.loads(run.out)

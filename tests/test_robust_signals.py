@@ -2,7 +2,8 @@
 caught mid-write, is sent SIGTERM, SIGINT, SIGHUP or SIGKILL.  The three it
 can catch end it with 128 + the signal's number, its temporary file gone and
 the earlier output untouched; what SIGKILL leaves is removed by the next
-run that writes the same file.  Times are bounded only to catch hangs."""
+run that writes the same file (and a bake interrupted while its temporary
+file is there leaves none).  Times are bounded only to catch hangs."""
 from __future__ import annotations
 
 import os
@@ -138,3 +139,29 @@ def test_a_signal_right_after_the_temporary_file_is_made_leaves_nothing(tmp_path
     with pytest.raises(atomic.Interrupted):
         atomic.write_atomic(str(tmp_path / "out.json"), b"{}")
     assert list(tmp_path.iterdir()) == []
+
+
+# --------------------------------------------------------------------------- a bake interrupted while it writes (the temporary file)
+
+BIG_BAKE = ["bake", "m.mat", "-o", "out.exr", "--size", "2048", "--samples", "16", "-q"]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.slow
+def test_a_bake_interrupted_while_writing_leaves_no_temporary_file(sig, tmp_path):
+    (tmp_path / "m.mat").write_text((ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat").read_text())
+    p = cli_support.start(*BIG_BAKE, cwd=tmp_path, stdout=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and p.poll() is None:
+        if any(n.startswith(".out.exr") for n in os.listdir(tmp_path)):
+            break
+        time.sleep(0.005)
+    else:
+        p.kill()
+        pytest.skip("the bake ended before its temporary file was seen")
+    p.send_signal(sig)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode != 0, f"the bake went on after {sig.name} and exited 0"
+    assert b"Traceback" not in err, err
+    left = [n for n in os.listdir(tmp_path) if n != "m.mat"]
+    assert left == [], f"left after {sig.name}: {left}"

@@ -1,5 +1,7 @@
 """Scene files: reading and checking them, pruning materials to what a scene
-renders, and --scene on compile, lint and bake."""
+renders, and --scene on compile, lint and bake; hostile scene files (deep
+nesting, lone surrogates, numbers out of range) through every command that
+takes one."""
 import json
 from importlib import resources
 
@@ -12,6 +14,7 @@ from matc.compiler import compile_paths, lint_paths
 from matc.diagnostics import MatcError
 from matc.ir.fragments import Alternative, Color, Material, Output, Texture
 from matc.readers.scene import apply_scene, load_scene, parse_scene
+from matc.limits import MAX_JSON_DEPTH
 
 SRC = '''material m {
   g = geometry("map_u", "map_v")
@@ -194,3 +197,168 @@ def test_a_scene_bitmap_path_with_a_nul_is_e703(tmp_path):
     assert r.status in (1, 2) and "E703" in r.text and "NUL" in r.text, r.text
     assert "internal error" not in r.text and "\x1b" not in r.text
     assert not (tmp_path / "p.png").exists()
+
+
+# --------------------------------------------------------------------------- scene files: deep nesting, lone surrogates, numbers out of range, long alternative chains
+
+SCENE_MAT = '''material m {
+  g = geometry("map_u", "map_v")
+  t = texture(4, g)
+  a = alternative(t, rgb(1, 0, 0))
+  output color(front: a * light(), back: g)
+}
+'''
+
+#: every command that takes --scene, with the arguments that make it quick (a
+#: PNG: an EXR written in a child forked from pytest after a test wrote one
+#: in-process waits for OpenEXR's thread pool, whose threads the child lacks)
+SCENE_COMMANDS = {
+    "lint": ["lint", "m.mat"],
+    "compile": ["compile", "m.mat", "--target", "json", "-o", "out.json"],
+    "bake": ["bake", "m.mat", "-o", "out.png", "--size", "2", "-q"],
+    "preview": ["preview", "m.mat", "-o", "out.png", "--size", "4", "--samples", "1"],
+    "bench": ["bench", "m.mat", "--sizes", "4", "--samples", "1"],
+}
+
+
+def scene_run(tmp_path, command, scene_text: str | bytes, timeout=rs.HANG_SECONDS):
+    (tmp_path / "m.mat").write_text(SCENE_MAT)
+    data = scene_text.encode() if isinstance(scene_text, str) else scene_text
+    (tmp_path / "s.json").write_bytes(data)
+    run = rs.run_guarded(cwd=tmp_path, argv=SCENE_COMMANDS[command] + ["--scene", "s.json"], timeout=timeout)
+    rs.assert_kept(run, len(data))
+    return run
+
+
+def where(text: str, marker: str) -> tuple[int, int]:
+    """(line, col) of the first ``marker`` in ``text``."""
+    at = text.index(marker)
+    return text.count("\n", 0, at) + 1, at - (text.rfind("\n", 0, at) + 1) + 1
+
+
+def assert_e702_at(run, line: int, col: int, words: str = ""):
+    """E702, exit status 2, at s.json:LINE:COL."""
+    hits = rs.located(run, "E702")
+    assert run.status == 2 and hits, run.text
+    assert (hits[0]["file"], int(hits[0]["line"]), int(hits[0]["col"])) == ("s.json", line, col), run.text
+    assert words in hits[0]["msg"], run.text
+
+
+@pytest.mark.parametrize("command", list(SCENE_COMMANDS))
+@pytest.mark.parametrize("opening", ["[", '{"a":'])
+def test_a_scene_nested_100000_deep_is_e702_at_the_first_bracket_too_deep(tmp_path, command, opening):
+    closing = "]" if opening == "[" else "}"
+    text = opening * 100_000 + "1" + closing * 100_000
+    run = scene_run(tmp_path, command, text)
+    assert_e702_at(run, 1, MAX_JSON_DEPTH * len(opening) + 1, f"nested deeper than {MAX_JSON_DEPTH} levels")
+    assert not list(tmp_path.glob("out.*"))
+
+
+def test_nesting_up_to_the_limit_is_read_and_refused_for_what_it_is(tmp_path):
+    # the whole file an array 64 deep: shallow enough to read, but not a scene
+    run = scene_run(tmp_path, "lint", "[" * MAX_JSON_DEPTH + "]" * MAX_JSON_DEPTH)
+    assert_e702_at(run, 1, 1, "the scene must be an object")
+
+
+@pytest.mark.parametrize("command", ["lint", "compile", "bake"])
+@pytest.mark.parametrize("text, marker", [
+    ('{"layers": ["map_u", "a\\ud800"]}', '"a'),
+    ('{\n "bitmaps": {"4": "\\udfff.png"}}', '"\\udfff'),
+    ('{"alternatives": {"\\ud800": "a"}}', '"a"'),
+    ('{"outputs": {"color\\udc00": ["front"]}}', '["front"]'),
+])
+def test_a_lone_surrogate_in_a_scene_is_e702_at_the_string(tmp_path, command, text, marker):
+    run = scene_run(tmp_path, command, text)
+    assert_e702_at(run, *where(text, marker), "lone surrogate")
+
+
+def test_a_surrogate_pair_is_one_character_and_fine(tmp_path):
+    run = scene_run(tmp_path, "lint", '{"layers": ["map_u", "map_v", "\\ud83d\\ude00"]}')
+    assert run.status == 0, run.text
+
+
+BIG = "9" * 400
+
+#: (scene text, where the offending value starts, words of the message)
+OUT_OF_RANGE = [
+    ('{"time": 1e999}', "1e999", "time must be a finite number"),
+    ('{"time": -%s}' % BIG, "-9", "time must be a finite number"),
+    ('{"lights": [{"direction": [1e999, 0, 1]}]}', "1e999", "lights[0].direction[0]"),
+    ('{"lights": [{"direction": [0, 0, 0]}]}', "[0", "no direction"),
+    ('{"lights": [{"type": "point", "position": [0, %s, 0]}]}' % BIG, "9", "lights[0].position[1]"),
+    ('{"lights": [{"color": [1, 1, -1e400]}]}', "-1e400", "lights[0].color[2]"),
+    ('{"lights": [{"color": 1e999}]}', "1e999", "lights[0].color"),
+    ('{"environment": {"color": 1e999}}', "1e999", "environment.color"),
+    ('{"environment": {"type": "sky", "zenith": [0, 1e999, 0]}}', "1e999", "environment.zenith[1]"),
+    ('{"environment": {"type": "sky", "ground": %s}}' % BIG, "9", "environment.ground"),
+    ('{"normal": [0, 0, 1e999]}', "1e999", "normal[2]"),
+    ('{"view": [0, 0, 0]}', "[", "no direction"),
+    ('{"up": [1e999, 1, 0]}', "1e999", "up[0]"),
+    ('{"animations": {"pulse": [0, 1e999, 0]}}', "1e999", "animations.pulse[1]"),
+    ('{"bitmaps": [-1]}', "-1", "not a node id"),
+    ('{"bitmaps": [4294967295]}', "4294967295", "not a node id"),
+    ('{"bitmaps": [1e300]}', "1e300", "not a node id"),
+    ('{"bitmaps": [true]}', "true", "not a node id"),
+    ('{"bitmaps": {"99999999999": "x.png"}}', '"x.png"', "not a node id"),
+    ('{"time": NaN}', "NaN", "NaN is not JSON"),
+    ('{"time": -Infinity}', "-Infinity", "Infinity is not JSON"),
+    ('{"version": true}', "true", "version"),
+    ('{"time": [%s]}' % ", ".join(["0"] * 50_000), "[", "time must be a number, not an array"),
+]
+
+
+@pytest.mark.parametrize("text, marker, words", OUT_OF_RANGE, ids=[c[2] for c in OUT_OF_RANGE])
+def test_scene_numbers_out_of_range_are_e702_at_the_value(tmp_path, text, marker, words):
+    run = scene_run(tmp_path, "lint", text)
+    assert_e702_at(run, *where(text, marker), words)
+
+
+@pytest.mark.parametrize("command", ["compile", "bake", "preview", "bench"])
+def test_every_command_checks_scene_numbers(tmp_path, command):
+    text = '{\n  "time": 1,\n  "lights": [{"direction": [0, 1e999, 1]}]\n}'
+    run = scene_run(tmp_path, command, text)
+    assert_e702_at(run, *where(text, "1e999"), "lights[0].direction[1] must be a finite number")
+    assert not list(tmp_path.glob("out.*"))
+
+
+def test_a_layers_numbers_may_be_anything_even_beyond_a_double(tmp_path):
+    run = scene_run(tmp_path, "bake", '{"layers": {"map_u": 1e999, "map_v": -%s}, "alternative": "b"}' % BIG)
+    assert run.status == 0, run.text
+
+
+def test_a_scene_that_is_not_utf8_is_e702_at_the_byte(tmp_path):
+    run = scene_run(tmp_path, "lint", b'{\n  "layers": ["a\xffb"]}')
+    assert_e702_at(run, *where('{\n  "layers": ["a?b"]}', "?"), "not UTF-8")
+
+
+def test_a_scene_with_a_byte_order_mark_is_read(tmp_path):
+    run = scene_run(tmp_path, "lint", b'\xef\xbb\xbf{"time": 1e999}')
+    assert_e702_at(run, *where('{"time": 1e999}', "1e999"), "time")
+
+
+def _alternative_chain(n: int) -> str:
+    """A matc JSON material of ``n`` alternatives, each taking the one before
+    as its path A: the worst case of choosing paths "auto"."""
+    frags = [{"id": 1, "fragment": "geometry", "layer_r": "map_u", "layer_g": "map_v", "layer_b": ""},
+             {"id": 2, "fragment": "color", "red": 1, "green": 0, "blue": 0}]
+    frags += [{"id": i, "fragment": "alternative", "alt_a": i - 1 if i > 3 else 1, "alt_b": 2}
+              for i in range(3, n + 3)]
+    frags.append({"id": n + 3, "fragment": "output", "label": "color", "front": n + 2, "back": None})
+    return json.dumps({"format": "matc-graph", "version": 1, "materials": [{"name": "m", "fragments": frags}]})
+
+
+@pytest.mark.parametrize("scene", [
+    {"layers": ["map_u"]},                                              # auto: every path checked
+    {"layers": ["map_u", "map_v"], "alternatives": {str(i): "a" for i in range(100_000)}},
+])
+@pytest.mark.slow
+def test_a_chain_of_30000_alternatives_under_a_scene_does_not_hang(tmp_path, scene):
+    """Choosing a path once walked what the path reads per alternative, and
+    following chains of choices walked each chain per alternative: both
+    quadratic (10,000 took a minute)."""
+    (tmp_path / "m.json").write_text(_alternative_chain(30_000))
+    (tmp_path / "s.json").write_text(json.dumps(scene))
+    run = rs.run_guarded(cwd=tmp_path, argv=["compile", "m.json", "--target", "json", "-o", "out.json", "--scene", "s.json"], timeout=60)
+    rs.assert_kept(run, 4 << 20)
+    assert run.status in (0, 1), run.text
+    assert "takes path" in run.text and "more N704 diagnostics" in run.text
