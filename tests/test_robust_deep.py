@@ -1,10 +1,9 @@
 """Deep nesting and large inputs, through every construct and every stage.
 
-Each run is a real subprocess (cli_support.process: a stack overflow kills it, not pytest), bounded by a generous
-timeout that only catches hangs; nothing here asserts a duration.  What is
+Each run is in-process and guarded (robust_support.run_guarded), bounded by a generous
+CPU-time limit that only catches hangs; nothing here asserts a duration.  What is
 asserted: a correct result or a diagnostic with a location, never an internal
-error, a traceback or a crashed interpreter.  The nesting of every reader
-through every command runs in-process, guarded (robust_support.run_guarded)."""
+error, a traceback or a crashed interpreter."""
 from __future__ import annotations
 
 import json
@@ -23,8 +22,14 @@ GEO = 'geometry("map_u", "map_v", "")'
 
 
 def matc(*args, timeout=240):
-    """A real process: a stack that overflows kills it, where in-process it would kill pytest's."""
-    return cli_support.process(*args, timeout=timeout, check=False)
+    """``matc ARGS`` in this process from the repository, guarded
+    (robust_support.run_guarded: past ``timeout`` CPU seconds it is a hang),
+    read like a subprocess's result.  A C stack that overflows would end this
+    pytest-xdist worker, which pytest-xdist reports as the test's failure and
+    replaces; a real process per run cost about 0.4 s of CPU each, 200 runs."""
+    run = rs.run_guarded(args, cwd=ROOT, timeout=timeout)
+    assert run.escaped is None, f"{run.argv}: {run.escaped}"      # a hang, or an exception out of main
+    return cli_support.Result(run.argv, run.status, run.out, run.err)
 
 
 def text(r) -> str:
