@@ -90,100 +90,98 @@ def run_inprocess(argv, stdin: bytes = b"") -> Run:
     return _run_of(argv, r)
 
 
-#: Seconds a forked run may take before it counts as a hang (generous: the
-#: machine may be loaded; only a run that never ends should reach it).
-HANG_SECONDS = 20
+#: CPU seconds a guarded run may take before it counts as a hang (generous:
+#: only a run that never ends should reach it).  CPU time, not wall time: on
+#: the shared 2-core machine a run may get an eighth of a core, and the
+#: 80,000-deep cases took 10 s of CPU in 106 s.
+HANG_SECONDS = 60
+#: A run blocked without using the CPU (waiting on a FIFO) is stopped after
+#: this many times its CPU seconds of wall time.
+HANG_WALL_FACTOR = 10
+#: Seconds past that after which a hang that no signal interrupts (a lock in
+#: a C library) ends the whole test process with every thread's stack
+#: (faulthandler): pytest-xdist reports the test as crashed and goes on.
+HANG_BACKSTOP_SECONDS = 60
 
 
-def run_forked(argv, stdin: bytes = b"", timeout: float = HANG_SECONDS, memory_bytes: int | None = 4 << 30,
-               cwd=None) -> Run:
-    """:func:`_run_forked_once`, and once more if that hung: a child forked
-    from a pytest process that has run threads (OpenEXR's pool, GL, matc's deep
-    stack) can inherit a lock held at the fork and deadlock before matc runs (1
-    in ~2,600 forked runs in CI).  A real hang hangs twice."""
-    run = _run_forked_once(argv, stdin, timeout, memory_bytes, cwd)
-    if run.status == "hang":
-        # again in a fresh interpreter: a lock a parent thread held at the fork
-        # is held in every child forked while it is, so forking again can hang
-        # again (seen once a full suite had run Dask, GL and OCIO threads)
-        run = _run_fresh(argv, stdin, timeout, memory_bytes, cwd)
-    return run
+class Hang(BaseException):
+    """A guarded run past its time.  Not an Exception: matc's own handler of
+    unexpected exceptions must not turn it into an "internal error" line."""
 
 
-def _run_fresh(argv, stdin: bytes, timeout: float, memory_bytes, cwd) -> Run:
-    """``python -m matc ARGV`` in a new interpreter, as a forked run reports it."""
-    try:
-        p = cli_support.process(*argv, input=stdin, cwd=cwd or os.getcwd(), timeout=timeout + 10, check=False,
-                                memory=memory_bytes if hasattr(os, "fork") else None)
-    except subprocess.TimeoutExpired:
-        run = Run(cli_support.argv_of(argv))
-        run.status, run.escaped = "hang", f"hang: no result in {timeout} s (forked, then a fresh interpreter)"
-        return run
-    return _run_of(argv, p)
+def run_guarded(argv, stdin: bytes = b"", *, cwd=None, timeout: float = HANG_SECONDS,
+                memory: int | None = 4 << 30) -> Run:
+    """:func:`run_inprocess` in ``cwd``, as a hostile case needs it: a run
+    past ``timeout`` seconds of CPU is stopped (its status "hang") and a runaway
+    allocation past ``memory`` more bytes of address space is a MemoryError (the
+    run's ``escaped``), so either fails one test, not the session.
 
-
-def _run_forked_once(argv, stdin: bytes, timeout: float, memory_bytes, cwd) -> Run:
-    """:func:`run_inprocess` in a forked child (cheap: the parent's imports
-    are kept) under an address-space limit; a child past ``timeout`` seconds
-    is killed and the run's status is "hang".  Falls back to run_inprocess
-    where there is no fork."""
-    import pickle
-    import select
-    if not hasattr(os, "fork"):
-        return run_inprocess(argv, stdin)
-    r, w = os.pipe()
-    pid = os.fork()
-    if pid == 0:                                     # the child: never returns
-        code = 0
+    In this process, not a forked child: a child forked from pytest inherits
+    the state of threads it does not have (OpenEXR's pool, GL's, Dask's): a
+    child that writes an EXR after the parent wrote one waits for ever for
+    the pool, and forked runs hung so in the suite (7 cases x 20 s each, then
+    passing when retried in a fresh interpreter)."""
+    cwd = os.fspath(cwd) if cwd is not None else os.getcwd()
+    with _address_space(memory), _time_limit(timeout):
         try:
-            os.close(r)
-            if cwd is not None:
-                os.chdir(cwd)
-            if memory_bytes is not None:
-                import resource
-                resource.setrlimit(resource.RLIMIT_AS, (memory_bytes, memory_bytes))
-            try:
-                run = run_inprocess(argv, stdin)
-            except MemoryError:
-                run = Run(list(argv), escaped="MemoryError: in the harness")
-            data = pickle.dumps(run)
-            with os.fdopen(w, "wb") as f:
-                f.write(data)
-        except BaseException:                        # noqa: BLE001 - the child must not return into pytest
-            code = 3
-        finally:
-            os._exit(code)
-    os.close(w)
-    chunks, deadline, hung = [], _now() + timeout, False
+            r = cli_support.matc(*argv, input=stdin, cwd=cwd, check=False, keep=CAPTURE_BYTES)
+        except Hang:
+            return Run(cli_support.argv_of(argv), status="hang",
+                       escaped=f"hang: no result in {timeout} s of CPU or {timeout * HANG_WALL_FACTOR} s")
+    return _run_of(argv, r)
+
+
+@contextlib.contextmanager
+def _time_limit(seconds: float):
+    """Hang raised in the main thread after ``seconds`` of this process's CPU
+    time (SIGPROF) or HANG_WALL_FACTOR times that of wall time (SIGALRM): a
+    signal interrupts a blocked read or a thread's join.  faulthandler's exit
+    with every stack HANG_BACKSTOP_SECONDS later.  No limit where there are no
+    interval timers, or off the main thread."""
+    import faulthandler
+    import signal
+    import threading
+    if not hasattr(signal, "setitimer") or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum, frame):
+        raise Hang()
+    wall = seconds * HANG_WALL_FACTOR
+    timers = ((signal.SIGPROF, signal.ITIMER_PROF, seconds), (signal.SIGALRM, signal.ITIMER_REAL, wall))
+    previous = [signal.signal(sig, stop) for sig, _, _ in timers]
+    for _, timer, after in timers:
+        signal.setitimer(timer, after)
+    faulthandler.dump_traceback_later(wall + HANG_BACKSTOP_SECONDS, exit=True, file=sys.__stderr__)
     try:
-        while True:
-            left = deadline - _now()
-            if left <= 0:
-                hung = True
-                break
-            ready, _, _ = select.select([r], [], [], left)
-            if ready:
-                b = os.read(r, 1 << 20)
-                if not b:
-                    break
-                chunks.append(b)
+        yield
     finally:
-        os.close(r)
-        if hung:
-            with contextlib.suppress(OSError):
-                os.kill(pid, 9)
-        _, wstatus = os.waitpid(pid, 0)
-    if hung:
-        return Run(list(argv), status="hang", escaped=f"hang: no result in {timeout} s")
+        for (sig, timer, _), handler in zip(timers, previous):
+            signal.setitimer(timer, 0)
+            signal.signal(sig, handler)
+        faulthandler.cancel_dump_traceback_later()
+
+
+@contextlib.contextmanager
+def _address_space(extra: int | None):
+    """This process's soft RLIMIT_AS at what it maps now plus ``extra`` bytes,
+    put back after (Linux: /proc/self/status; elsewhere no limit)."""
     try:
-        return pickle.loads(b"".join(chunks))
-    except Exception:                               # noqa: BLE001 - the child died before it answered
-        return Run(list(argv), status=f"died ({wstatus})", escaped=f"crash: wait status {wstatus}")
-
-
-def _now() -> float:
-    import time
-    return time.monotonic()
+        import resource
+        mapped = next(int(line.split()[1]) * 1024 for line in Path("/proc/self/status").open()
+                      if line.startswith("VmSize:"))
+        soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    except (ImportError, OSError, StopIteration, ValueError):
+        extra = None
+    if extra is None:
+        yield
+        return
+    limit = min(v for v in (mapped + extra, soft, hard) if v != resource.RLIM_INFINITY)
+    resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
+    try:
+        yield
+    finally:
+        resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
 
 
 def run_subprocess(argv, *, cwd=None, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, timeout=60,
@@ -267,6 +265,38 @@ def mentions(run: Run, *names: str) -> bool:
     from matc.display import display_path
     text = run.text
     return any(n in text or display_path(n) in text for n in names)
+
+
+#: A location in a diagnostic: file:line:col, "line N", "byte N" or "at /path".
+LOCATION = re.compile(r":\d+:\d+:|\bline \d+|\bbyte \d+|\bat /")
+#: One located error line of the text format, its parts named.
+LOCATED = re.compile(r"^(?P<file>[^\n:]+):(?P<line>\d+):(?P<col>\d+): error: (?P<msg>[^\n]*)\[(?P<code>E\d+)\]$",
+                     re.M)
+
+
+def located(run: Run, code: str) -> list:
+    """The located error lines of ``code`` that ``run`` printed (LOCATED matches)."""
+    return [m for m in LOCATED.finditer(run.text) if m["code"] == code]
+
+
+def assert_kept(run: Run, input_bytes: int = 0, *, text_stdout: bool = True, names=(), refuse: bool = False,
+                leak_check: bool = True) -> None:
+    """:func:`problems` found none (lint's text and github reports are its
+    diagnostics, on stdout), nothing of the environment was printed, a
+    ``refuse``d input was refused, and a refusal names one of ``names`` or a
+    location; the failing run's command and stderr are in the message."""
+    why = f"{run.argv}: status {run.status}\n{run.err[:1500].decode('utf-8', 'replace')}"
+    lint_text = run.argv[:1] == ["lint"] and not ({"json", "sarif"} & set(run.argv))
+    found = problems(run, input_bytes, check_stdout_controls=text_stdout, diagnostics_on_stdout=lint_text)
+    assert not found, f"{found}\n{why}"
+    if leak_check:
+        leaked = leaks(run, environment_lines())
+        assert leaked is None, f"the environment ({leaked}) is in the output\n{why}"
+    if refuse:
+        assert run.status in (1, 2), why
+    if run.status != 0 and names:
+        assert mentions(run, *names) or LOCATION.search(run.text), \
+            f"the diagnostic names neither the file nor a location\n{why}"
 
 
 # --------------------------------------------------------------------------- snapshots
@@ -369,6 +399,50 @@ GOOD_MAT = ("material m {\n"
             "    c = rgb(0.5, 0.25, 1)\n"
             "    output color(front: c * light(), back: c)\n"
             "}\n")
+
+
+#: Every command that reads materials, by name: (argv for the input P, the
+#: outputs it may write, whether its stdout is text).
+READING = {
+    "compile-bytes": (["compile", "P", "--target", "bytes"], (), False),
+    "compile-json": (["compile", "P", "--target", "json"], (), True),
+    "compile-glsl": (["compile", "P", "--target", "glsl"], (), True),
+    # glslang and spirv-val run in a directory of their own: nothing else is touched
+    "compile-spirv": (["compile", "P", "--target", "spirv", "-o", "out.spv"], ("out.spv",), True),
+    "lint-text": (["lint", "P"], (), True),
+    "lint-json": (["lint", "P", "--format", "json"], (), True),
+    "lint-sarif": (["lint", "P", "--format", "sarif"], (), True),
+    "lint-github": (["lint", "P", "--format", "github"], (), True),
+    "import": (["import", "P"], (), True),
+    "fmt": (["fmt", "P"], ("P",), True),
+    "fmt-check": (["fmt", "--check", "P"], (), True),
+    "bake": (["bake", "P", "-o", "out.png", "--size", "2", "-q"], ("out.png",), True),
+    "preview": (["preview", "P", "-o", "p.png", "--size", "4", "--samples", "1"], ("p.png",), True),
+    "bench": (["bench", "P", "--sizes", "2", "--samples", "1", "--memory", "off", "--precision", "float32"],
+              (), True),
+}
+
+
+def reading_argv(name: str, path: str):
+    """READING[name] for the input ``path``: (argv, outputs, whether stdout is text)."""
+    argv, outputs, text = READING[name]
+    return [path if a == "P" else a for a in argv], [path if o == "P" else o for o in outputs], text
+
+
+#: A VML material of a blender over a colour and a light; {blend} and {light}
+#: are the two enum values.
+BLEND_LIGHT_VML = '''<?xml version="1.0"?>
+<vml version="1.0">
+<node-material id="n1" name="m">
+  <fragments>
+    <fragment-output id="f0"><label>color</label><front>f1</front></fragment-output>
+    <fragment-blender id="f1"><type>{blend}</type><data_a>f2</data_a><data_b>f3</data_b></fragment-blender>
+    <fragment-color id="f2"><color>0.5 0.5 0.5</color></fragment-color>
+    <fragment-light id="f3"><type>{light}</type><normal_falloff>0</normal_falloff></fragment-light>
+  </fragments>
+</node-material>
+</vml>
+'''
 
 
 # --------------------------------------------------------------------------- memory
