@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import NamedTuple, Optional
 
+from matc.backends.glsl.dialect import GLSL
 from matc.backends.glsl.names import function_name
 from matc.backends.glsl.record import Recorder
 from matc.backends.glsl.scene import Needs
@@ -32,9 +33,9 @@ def order(material: Material, root: int, context) -> list[int]:
     return needed_fragments(material, root, lambda frag, fid: read_links(frag, fid, context))
 
 
-def side_body(material: Material, root: int, needs: Needs, context) -> str:
+def side_body(material: Material, root: int, needs: Needs, context, lang=GLSL) -> str:
     """The statements of the function computing ``root``, ending in its return."""
-    rec = Recorder(needs, context)
+    rec = Recorder(needs, context, lang)
     consts = known_constants(material)
     vals: dict[int, tuple] = {}
     for i in order(material, root, context):
@@ -67,9 +68,14 @@ def sides(program: Program):
                 yield m, o.label, "back", o.back, o.back == o.front
 
 
-def side_functions(program: Program, context, keep=None):
-    """([(SideFunction, code)], Needs) for every side (or those ``keep`` names)."""
-    needs = Needs()
+def _glsl_function(name: str, body: str) -> str:
+    return f"vec3 {name}(MatcSurface s)\n{{\n{body}\n}}\n"
+
+
+def side_functions(program: Program, context, keep=None, lang=GLSL, function=_glsl_function):
+    """([(SideFunction, code)], Needs) for every side (or those ``keep`` names),
+    spelt by ``lang`` (a dialect) and wrapped by ``function(name, body)``."""
+    needs = Needs(lang.library)
     out = []
     for m, label, side, root, same in sides(program):
         name = function_name(m.name, label, side)
@@ -78,10 +84,10 @@ def side_functions(program: Program, context, keep=None):
         if same:
             front = function_name(m.name, label, "front")
             sf = SideFunction(m.name, label, side, name, front)
-            code = f"vec3 {name}(MatcSurface s)\n{{\n    return {front}(s);\n}}\n"
+            code = function(name, f"    return {front}(s);")
         else:
-            body = side_body(m, root, needs, context)
+            body = side_body(m, root, needs, context, lang)
             sf = SideFunction(m.name, label, side, name, None)
-            code = f"vec3 {name}(MatcSurface s)\n{{\n{body}\n}}\n"
+            code = function(name, body)
         out.append((sf, code))
     return out, needs

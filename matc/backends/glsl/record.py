@@ -17,16 +17,12 @@ import contextlib
 import math
 
 from matc.backends.glsl import scene
-from matc.backends.glsl.literals import float_literal, to_float32, vec3_literal
+from matc.backends.glsl.dialect import GLSL
+from matc.backends.glsl.literals import to_float32
 from matc.backends.glsl.names import animation_uniform, bitmap_sampler, comment_text, layer_field
 from matc.semantics.lighting import point_light
 from matc.semantics.noise import UNTILED
 from matc.semantics.xp import SCALAR
-
-#: per kind of value: the GLSL declaration of its locals, and their names' prefix
-_LOCALS = {"float": ("MATC_PRECISE float", "s"), "int": ("int", "i"), "bool": ("bool", "b"),
-           "vec4": ("MATC_PRECISE vec4", "f")}
-
 
 class Expr:
     """One recorded value: a GLSL name or literal of a kind (float, int, bool);
@@ -93,9 +89,10 @@ _FOLD = {"%": lambda a, b: a % b, "+": lambda a, b: a + b, "-": lambda a, b: a -
 class Recorder:
     """The ``xp`` namespace of one shader function: records into ``lines``."""
 
-    def __init__(self, needs: scene.Needs, context):
+    def __init__(self, needs: scene.Needs, context, lang=GLSL):
         self.needs = needs
         self.context = context
+        self.lang = lang                # how the text is spelt (matc.backends.glsl.dialect)
         self.lines: list[str] = []
         self.indent = "    "
         self.n = 0
@@ -122,7 +119,7 @@ class Recorder:
         if kind == "int":
             return Expr(self, str(int(x)), "int", int(x))
         f = to_float32(float(x))
-        return Expr(self, float_literal(f), "float", f)
+        return Expr(self, self.lang.float_literal(f), "float", f)
 
     def leaf(self, text: str, kind: str = "float") -> Expr:
         return Expr(self, text, kind)
@@ -141,9 +138,8 @@ class Recorder:
         got = self.known.get((kind, text))
         if got is not None:
             return got
-        declaration, prefix = _LOCALS[kind]
-        name = self.name(prefix)
-        self.lines.append(f"{self.indent}{declaration} {name} = {text};")
+        name = self.name(self.lang.prefix(kind))
+        self.lines.append(f"{self.indent}{self.lang.local(kind, name, text)}")
         got = self.known[kind, text] = Expr(self, name, kind)
         return got
 
@@ -165,16 +161,15 @@ class Recorder:
             self.needs.helper(helper)
         return self.bind(f"{fn}({', '.join(a.text for a in args)})", kind)
 
-    @staticmethod
-    def triple_text(t) -> str:
-        """GLSL for a triple: ``v`` itself when it is ``v.x, v.y, v.z``."""
+    def triple_text(self, t) -> str:
+        """The text of a triple: ``v`` itself when it is ``v.x, v.y, v.z``."""
         if all(x.value is not None for x in t):
-            return vec3_literal([x.value for x in t])
+            return self.lang.vec3_literal([x.value for x in t])
         texts = [x.text for x in t]
         base = texts[0][:-2]
         if texts == [f"{base}.x", f"{base}.y", f"{base}.z"] and base.replace(".", "").replace("_", "").isalnum():
             return base
-        return f"vec3({', '.join(texts)})"
+        return self.lang.vec3(texts)
 
     # -- arithmetic (matc.semantics.xp) ---------------------------------------
     def const(self, x) -> Expr:
@@ -196,22 +191,26 @@ class Recorder:
         return self.call("sqrt", a, fold=SCALAR.sqrt)
 
     def isnan(self, a):
-        return self.call("isnan", a, kind="bool", fold=SCALAR.isnan)
+        fn, helper = self.lang.isnan()
+        return self.call(fn, a, kind="bool", fold=SCALAR.isnan, helper=helper)
 
     def isfinite(self, a):
         a = self.value(a)
         if a.value is not None:
             return self.lit(math.isfinite(a.value), "bool")
-        return self.bind(f"!(isnan({a.text}) || isinf({a.text}))", "bool")
+        text, helper = self.lang.isfinite(a.text)
+        if helper:
+            self.needs.helper(helper)
+        return self.bind(text, "bool")
 
     def floor(self, a):
         return self.call("floor", a, fold=lambda x: float(math.floor(x)) if math.isfinite(x) else x)
 
     def to_int(self, a):
-        return self.call("int", a, kind="int", fold=int)
+        return self.call(self.lang.to_int(), a, kind="int", fold=int)
 
     def to_float(self, n):
-        return self.call("float", self.value(n, "int"), fold=float)
+        return self.call(self.lang.to_float(), self.value(n, "int"), fold=float)
 
     def imin(self, a, b):
         return self.call("min", self.value(a, "int"), self.value(b, "int"), kind="int", fold=min)
@@ -229,7 +228,7 @@ class Recorder:
         kind = a.kind if isinstance(a, Expr) else b.kind if isinstance(b, Expr) else \
             "int" if isinstance(a, int) and isinstance(b, int) else "float"
         a, b = self.value(a, kind), self.value(b, kind)
-        return self.bind(f"{cond.text} ? {a.text} : {b.text}", kind)
+        return self.bind(self.lang.select(cond.text, a.text, b.text), kind)
 
     def segment(self, v, positions):
         v = self.value(v)
@@ -238,7 +237,7 @@ class Recorder:
             return self.lit(SCALAR.segment(v.value, [p.value for p in pos]), "int")
         text = "-1"
         for i in range(len(pos) - 2, -1, -1):
-            text = f"({pos[i].text} <= {v.text} && {v.text} < {pos[i + 1].text}) ? {i} : {text}"
+            text = self.lang.select(f"({pos[i].text} <= {v.text} && {v.text} < {pos[i + 1].text})", str(i), text)
         return self.bind(text, "int")
 
     def take(self, seq, i):
@@ -249,7 +248,7 @@ class Recorder:
             return vals[0]
         text = vals[-1].text
         for k in range(len(vals) - 2, -1, -1):
-            text = f"{i.text} == {k} ? {vals[k].text} : {text}"
+            text = self.lang.select(f"{i.text} == {k}", vals[k].text, text)
         return self.bind(text, "float")
 
     # -- the scene -------------------------------------------------------------
@@ -266,17 +265,18 @@ class Recorder:
         acc = []
         for _ in range(3):          # assigned in the loop: never shared with another value
             acc.append(self.leaf(self.name("s")))
-            self.lines.append(f"{self.indent}MATC_PRECISE float {acc[-1].text} = 0.0;")
+            self.lines.append(f"{self.indent}{self.lang.mutable('float', acc[-1].text, '0.0')}")
         i = self.name("light")
-        self.lines.append(f"{self.indent}for (int {i} = 0; {i} < matc_light_count && {i} < "
-                          f"{scene.MAX_LIGHTS}; {i}++) {{")
+        uni = self.lang.uniform
+        self.lines.append(f"{self.indent}"
+                          + self.lang.count_loop(i, f"{i} < {uni('matc_light_count')} && {i} < {scene.MAX_LIGHTS}"))
         with self.block():
-            vec = tuple(self.leaf(f"matc_light_vector[{i}].{c}") for c in "xyz")
-            directional = self.leaf(f"matc_light_vector[{i}].w") == 0.0
+            vec = tuple(self.leaf(f"{uni('matc_light_vector')}[{i}].{c}") for c in "xyz")
+            directional = self.leaf(f"{uni('matc_light_vector')}[{i}].w") == 0.0
             towards, att = point_light(self, vec, self.surface("position"))
             L = tuple(self.where(directional, vec[k], towards[k]) for k in range(3))
             att = self.where(directional, 1.0, att)
-            term = lit(tuple(self.leaf(f"matc_light_color[{i}].{c}") for c in "xyz"), L, att)
+            term = lit(tuple(self.leaf(f"{uni('matc_light_color')}[{i}].{c}") for c in "xyz"), L, att)
             for a, t in zip(acc, term):
                 self.lines.append(f"{self.indent}{a.text} = {a.text} + {self.value(t).text};")
         self.lines.append(f"{self.indent}}}")
@@ -286,9 +286,9 @@ class Recorder:
         """A branch on the environment uniform, each kind's operations in its block."""
         scene.environment_uniforms(self.needs, self.context, image=False)
         name = self.name("v")
-        self.lines.append(f"{self.indent}MATC_PRECISE vec3 {name};")
+        self.lines.append(f"{self.indent}{self.lang.mutable('vec3', name)}")
         for k, (kind, body) in enumerate((("uniform", uniform), ("sky", sky), ("image", image))):
-            test = f"if (matc_env_kind == {scene.ENV_KINDS[kind]}) " if k < 2 else ""
+            test = f"if ({self.lang.uniform('matc_env_kind')} == {scene.ENV_KINDS[kind]}) " if k < 2 else ""
             self.lines.append(f"{self.indent}{'else ' if k else ''}{test}{{")
             with self.block():
                 self.lines.append(f"{self.indent}{name} = {self.triple_text([self.value(c) for c in body()])};")
@@ -296,20 +296,21 @@ class Recorder:
         return tuple(self.leaf(f"{name}.{c}") for c in "xyz")
 
     def env_color(self):
-        return tuple(self.leaf(f"matc_env_color.{c}") for c in "xyz")
+        return tuple(self.leaf(f"{self.lang.uniform('matc_env_color')}.{c}") for c in "xyz")
 
     def env_zenith(self):
-        return tuple(self.leaf(f"matc_env_zenith.{c}") for c in "xyz")
+        return tuple(self.leaf(f"{self.lang.uniform('matc_env_zenith')}.{c}") for c in "xyz")
 
     def env_ground(self):
-        return tuple(self.leaf(f"matc_env_ground.{c}") for c in "xyz")
+        return tuple(self.leaf(f"{self.lang.uniform('matc_env_ground')}.{c}") for c in "xyz")
 
     def env_bitmap(self):
         scene.environment_uniforms(self.needs, self.context, image=True)
         return "matc_env_image", (0, 1, 2)
 
     def env_irradiance(self):
-        return tuple(tuple(self.leaf(f"matc_env_irradiance[{i}].{c}") for c in "xyz") for i in range(9))
+        irradiance = self.lang.uniform("matc_env_irradiance")
+        return tuple(tuple(self.leaf(f"{irradiance}[{i}].{c}") for c in "xyz") for i in range(9))
 
     def atan2(self, y, x):
         return self.call("matc_atan2", y, x, helper="trig")
@@ -338,25 +339,25 @@ class Recorder:
         return name, tuple(comps)
 
     def image_size(self, sampler: str):
-        return tuple(self.leaf(f"textureSize({sampler}, 0).{c}", "int") for c in "xy")
+        return tuple(self.leaf(self.lang.texture_size(sampler, c), "int") for c in "xy")
 
     def texel(self, sampler: str, channel: int, row, column):
         """Texels are fetched (no driver filtering or wrap applies); row 0 is the image's top."""
         row, column = self.value(row, "int"), self.value(column, "int")
-        fetched = self.bind(f"texelFetch({sampler}, ivec2({column.text}, {row.text}), 0)", "vec4")
+        fetched = self.bind(self.lang.texel_fetch(sampler, column.text, row.text), "vec4")
         return self.leaf(f"{fetched.text}.{'xyzw'[channel]}")
 
     def noise(self, base: str, x, y, z, period: tuple = UNTILED):
         self.needs.helper("noise_at")
         cells = ", ".join(str(int(p)) for p in period)
         return self.bind(f"matc_noise_{base}({self.triple_text([self.value(c) for c in (x, y, z)])}, "
-                         f"ivec3({cells}))", "float")
+                         f"{self.lang.ivec3([cells])})", "float")
 
     def animation(self, label: str):
         name = scene.declare_uniform(self.needs, animation_uniform(label), "vec3",
                                      f"the value of animation {label!r}",
                                      tuple(float(c) for c in self.context.animation(label)))
-        return tuple(self.leaf(f"{name}.{c}") for c in "xyz")
+        return tuple(self.leaf(f"{self.lang.uniform(name)}.{c}") for c in "xyz")
 
     # -- fragments -------------------------------------------------------------
     def fragment_local(self, value, note: str) -> tuple:
@@ -365,9 +366,9 @@ class Recorder:
         already one vec3 (the surface's view, a look-up) is not copied."""
         value = tuple(self.value(c) for c in value)
         text = self.triple_text(value)
-        if all(c.value is not None for c in value) or not text.startswith("vec3("):
+        if all(c.value is not None for c in value) or not text.startswith(self.lang.vec3_type + "("):
             return value
         name = self.name("t")
         comment = f"   // {comment_text(note)}" if note else ""
-        self.lines.append(f"{self.indent}MATC_PRECISE vec3 {name} = {text};{comment}")
+        self.lines.append(f"{self.indent}{self.lang.local('vec3', name, text)}{comment}")
         return tuple(Expr(self, f"{name}.{a}", "float", c.value) for c, a in zip(value, "xyz"))

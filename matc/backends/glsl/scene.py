@@ -16,14 +16,15 @@ class Needs:
     """Everything the emitted functions read, collected while emitting, so that
     only that is declared."""
 
-    def __init__(self):
+    def __init__(self, library=helpers):
+        self.library = library          # () -> the helpers by name (GLSL's, or another language's)
         self.helpers: dict = {}         # name -> None (an ordered set)
         self.layers: dict = {}          # layer name -> None
         self.uniforms: dict = {}        # uniform name -> declaration and interface entry
         self.bitmaps: dict = {}         # bitmap node id -> None
 
     def helper(self, name: str) -> str:
-        for d in helpers()[name].needs:
+        for d in self.library()[name].needs:
             self.helper(d)
         self.helpers.setdefault(name, None)
         return name
