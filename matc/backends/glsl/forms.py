@@ -110,6 +110,15 @@ def emit_glsl(program: Program, *, version: str = "450", form: str = "functions"
     if form in ("compute", "points") and int(version) < COMPUTE_MIN_VERSION:
         raise usage_error(f"compute shaders need GLSL {COMPUTE_MIN_VERSION} or later; use "
                      f"--glsl-version 450, or --glsl-form fragment with {version}")
+    program, context, keep = prepare(program, form, material, output, side, alternative, context)
+    functions, needs = side_functions(program, context, keep)
+    return _assemble(version, form, functions, needs, output, side, source_name, context)
+
+
+def prepare(program: Program, form: str, material, output, side, alternative, context):
+    """What every shading language checks and chooses alike: (the program
+    reduced to the material a complete shader draws, the context with the
+    alternative applied, the function names to emit or None for all)."""
     if side not in ("front", "back"):
         raise usage_error(f"side {side!r} is neither front nor back")
     if alternative not in (None, "a", "b"):
@@ -120,14 +129,13 @@ def emit_glsl(program: Program, *, version: str = "450", form: str = "functions"
     context = _scene(context)
     if alternative is not None:
         context = context.replace(alternative=alternative)
-    keep, target = None, None
+    keep = None
     if form != "functions":
         target, keep = _chosen_sides(program, form, material, output, side)
         # The first material of that name: a JSON or byte-stream input may hold
         # several of one name, and a complete shader draws one.
         program = Program(tuple(m for m in program.materials if m.name == target)[:1], program.source)
-    functions, needs = side_functions(program, context, keep)
-    return _assemble(version, form, functions, needs, output, side, source_name, context)
+    return program, context, keep
 
 
 # --------------------------------------------------------------------------- assembly

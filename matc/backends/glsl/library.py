@@ -50,7 +50,8 @@ def library_file(name: str) -> str:
     return resources.files("matc.backends.glsl").joinpath("lib", f"{name}.glsl").read_text("utf-8")
 
 
-def _parse(text: str) -> Helper:
+def parse_helper(text: str) -> Helper:
+    """A library file's text: its ``// needs:`` line, if any, and its code."""
     first, _, rest = text.partition("\n")
     if first.startswith("// needs:"):
         return Helper(rest, tuple(first.split(":", 1)[1].split()))
@@ -64,5 +65,5 @@ def helpers() -> dict[str, Helper]:
     """Every helper by name, in emission order (read on first use)."""
     if not _HELPERS:
         for name in ORDER:
-            _HELPERS[name] = Helper(noise_tables()) if name == "noise_tables" else _parse(library_file(name))
+            _HELPERS[name] = Helper(noise_tables()) if name == "noise_tables" else parse_helper(library_file(name))
     return _HELPERS

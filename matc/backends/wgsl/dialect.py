@@ -1,0 +1,109 @@
+"""The recording namespace's text in WGSL (matc.backends.glsl.dialect's
+second language): the same operations in the same order, spelt for WebGPU.
+
+What WGSL leaves open and how the text pins it (matc-compile(1), WGSL):
+
+* constants: NaN and infinities are not allowed in WGSL constant expressions
+  (a shader-creation error in some implementations), so they are the bit
+  pattern passed through ``matc_f32``, a function (never constant-evaluated);
+  -0.0 and subnormals are ``bitcast<f32>`` of their bits, exact;
+* ``isnan``/``isinf`` do not exist in WGSL, and ``x != x`` may be folded to
+  false under fast-math: ``matc_isnan`` and ``matc_isinf`` look at the bits;
+* the choice ``c ? a : b`` is ``select(b, a, c)``: both sides are pure
+  values, so evaluating both changes nothing;
+* scene uniforms are the members of one uniform struct (``matc_scene``),
+  read as ``matc_scene.<name>``; bitmaps are ``texture_2d<f32>`` read by
+  ``textureLoad`` (texels are fetched, never filtered).
+"""
+from __future__ import annotations
+
+from matc.backends.glsl.dialect import Glsl
+from matc.backends.glsl.literals import float32_bits, float_literal
+
+#: per kind of value: its WGSL type and its locals' prefix (not GLSL's i and f: i32 and f16 would be
+#: locals shadowing WGSL's types)
+TYPES = {"float": ("f32", "s"), "int": ("i32", "k"), "bool": ("bool", "b"), "vec4": ("vec4<f32>", "q"),
+         "vec3": ("vec3<f32>", "t")}
+
+SCENE = "matc_scene"
+
+
+def scene_member(name: str) -> str:
+    """The member of the scene struct holding the uniform ``name`` (its GLSL name)."""
+    return name[len("matc_"):] if name.startswith("matc_") else name
+
+
+def wgsl_literal(f: float) -> str:
+    """float32 ``f`` as WGSL, exact: the GLSL literal where that is a decimal;
+    NaN and infinities through ``matc_f32`` (no constant may hold them); -0.0
+    and subnormals as ``bitcast<f32>`` of their bits."""
+    text = float_literal(f)
+    if not text.startswith("uintBitsToFloat"):
+        return text
+    bits = float32_bits(f)
+    if (bits >> 23) & 0xFF == 0xFF:
+        return f"matc_f32(0x{bits:08x}u)"
+    return f"bitcast<f32>(0x{bits:08x}u)"
+
+
+class Wgsl(Glsl):
+    name = "WGSL"
+    vec3_type = "vec3<f32>"
+
+    def library(self) -> dict:
+        from matc.backends.wgsl.library import helpers
+        return helpers()
+
+    def prefix(self, kind: str) -> str:
+        return TYPES[kind][1]
+
+    def local(self, kind: str, name: str, text: str) -> str:
+        return f"let {name}: {TYPES[kind][0]} = {text};"
+
+    def mutable(self, kind: str, name: str, init: str = "") -> str:
+        return f"var {name}: {TYPES[kind][0]}" + (f" = {init};" if init else ";")
+
+    def count_loop(self, i: str, bound: str) -> str:
+        return f"for (var {i}: i32 = 0; {bound}; {i}++) {{"
+
+    def float_literal(self, f: float) -> str:
+        return wgsl_literal(f)
+
+    def vec3_literal(self, values) -> str:
+        parts = [wgsl_literal(c) for c in values]
+        if parts[0] == parts[1] == parts[2]:
+            return f"vec3<f32>({parts[0]})"
+        return f"vec3<f32>({', '.join(parts)})"
+
+    def vec3(self, texts) -> str:
+        return f"vec3<f32>({', '.join(texts)})"
+
+    def ivec3(self, texts) -> str:
+        return f"vec3<i32>({', '.join(texts)})"
+
+    def select(self, cond: str, a: str, b: str) -> str:
+        return f"select({b}, {a}, {cond})"
+
+    def to_int(self) -> str:
+        return "i32"
+
+    def to_float(self) -> str:
+        return "f32"
+
+    def isnan(self) -> tuple[str, str]:
+        return "matc_isnan", "classify"
+
+    def isfinite(self, x: str) -> tuple[str, str]:
+        return f"!(matc_isnan({x}) || matc_isinf({x}))", "classify"
+
+    def uniform(self, name: str) -> str:
+        return f"{SCENE}.{scene_member(name)}"
+
+    def texture_size(self, sampler: str, axis: str) -> str:
+        return f"i32(textureDimensions({sampler}, 0).{axis})"
+
+    def texel_fetch(self, sampler: str, column: str, row: str) -> str:
+        return f"textureLoad({sampler}, vec2<i32>({column}, {row}), 0)"
+
+
+WGSL = Wgsl()

@@ -1,0 +1,30 @@
+// needs: noise
+// Cell noise in [0, 1], as noise.point: the value of the nearest jittered
+// feature point of the 27 cells around p's (ties: the first, z then y then x);
+// the cells repeat every period cells (256: untiled).
+fn matc_point(p: vec3<f32>, period: vec3<i32>) -> f32
+{
+    let fl = floor(p);
+    let c = vec3<i32>(fl);
+    let f = p - fl;
+    var best: f32 = matc_f32(0x7f800000u);
+    var value: f32 = 0.0;
+    for (var dk: i32 = -1; dk <= 1; dk++) {
+        for (var dj: i32 = -1; dj <= 1; dj++) {
+            for (var di: i32 = -1; di <= 1; di++) {
+                let h = matc_hash3(matc_wrap_cell(c.x + di, period.x), matc_wrap_cell(c.y + dj, period.y),
+                                   matc_wrap_cell(c.z + dk, period.z));
+                let d = (vec3<f32>(f32(di), f32(dj), f32(dk))
+                    + vec3<f32>(f32(matc_perm[(h + matc_point_salt[0]) & 255]),
+                                f32(matc_perm[(h + matc_point_salt[1]) & 255]),
+                                f32(matc_perm[(h + matc_point_salt[2]) & 255])) * matc_point_jitter_scale) - f;
+                let dd = d.x * d.x + d.y * d.y + d.z * d.z;
+                if (dd < best) {
+                    best = dd;
+                    value = f32(matc_perm[(h + matc_point_salt[3]) & 255]) * matc_point_value_scale;
+                }
+            }
+        }
+    }
+    return clamp(value, 0.0, 1.0);
+}

@@ -1,0 +1,53 @@
+"""The WGSL library: the helpers of matc.backends.glsl.library in WGSL, one
+file each in ``lib/`` (package data), plus the noise tables, written from
+matc.semantics.noise_tables.  ``classify`` (the bits of NaN and infinity, and
+their tests) is emitted with every shader."""
+from __future__ import annotations
+
+from importlib import resources
+
+from matc.backends.glsl.library import Helper, parse_helper
+from matc.backends.wgsl.dialect import wgsl_literal
+from matc.semantics import noise_tables as nt
+
+#: every helper, in emission order (each after those it needs)
+ORDER = ("classify", "noise_tables", "divide", "minimum", "maximum", "relu", "trig", "noise", "perlin", "point",
+         "noise_at")
+ALWAYS = ("classify",)
+
+
+def _int_array(name: str, values) -> str:
+    rows = [", ".join(str(v) for v in values[i:i + 16]) for i in range(0, len(values), 16)]
+    body = ",\n    ".join(rows)
+    # private, not const: indexed at run time, a const array is copied into each function that reads it
+    return f"var<private> {name}: array<i32, {len(values)}> = array<i32, {len(values)}>(\n    {body});\n"
+
+
+def noise_tables() -> str:
+    """The tables of matc.semantics.noise_tables as WGSL."""
+    assert nt.PERIOD == len(nt.PERM) == 256, "the WGSL noise masks with & 255"
+    salts = (*nt.POINT_JITTER_SALT, nt.POINT_VALUE_SALT)
+    return ("// Noise tables: matc.semantics.noise_tables (Perlin's improved-noise permutation and "
+            "gradients).\n"
+            + _int_array("matc_perm", nt.PERM)
+            + _int_array("matc_grad", [c for g in nt.GRADIENTS for c in g])
+            + f"const matc_period: f32 = {wgsl_literal(float(nt.PERIOD))};\n"
+            + _int_array("matc_point_salt", salts)
+            + f"const matc_point_jitter_scale: f32 = {wgsl_literal(nt.POINT_JITTER_SCALE)};\n"
+            + f"const matc_point_value_scale: f32 = {wgsl_literal(nt.POINT_VALUE_SCALE)};\n")
+
+
+def library_file(name: str) -> str:
+    """The text of ``lib/<name>.wgsl``."""
+    return resources.files("matc.backends.wgsl").joinpath("lib", f"{name}.wgsl").read_text("utf-8")
+
+
+_HELPERS: dict[str, Helper] = {}
+
+
+def helpers() -> dict[str, Helper]:
+    """Every helper by name, in emission order (read on first use)."""
+    if not _HELPERS:
+        for name in ORDER:
+            _HELPERS[name] = Helper(noise_tables()) if name == "noise_tables" else parse_helper(library_file(name))
+    return _HELPERS
