@@ -126,7 +126,8 @@ def compile(sources, *, target: str = "bytes", optimise: bool = True, emit_ir: b
             glsl_side: str = "front", interface: bool = False, warnings_as_errors: bool = False,
             approx_error: Optional[float] = None) -> Compiled:
     """Read, check and optimise ``sources`` (``optimise=False``: -O0, check only)
-    and emit ``target``: "bytes" (Verse protocol), "json" or "glsl".  The
+    and emit ``target``: "bytes" (Verse protocol), "json", "glsl" or "wgsl" (glsl_form, glsl_output and
+    glsl_side apply to both shading languages).  The
     diagnostics include lint's warnings; ``warnings_as_errors`` (-W error) makes
     them errors, so that nothing is emitted while there are any.
     ``scene`` (a scene file or matc.readers.scene.Scene) prunes each material to what it renders; for GLSL
@@ -148,6 +149,9 @@ def compile(sources, *, target: str = "bytes", optimise: bool = True, emit_ir: b
         if target == "glsl":
             got.output, got.interface = _glsl(res.program, glsl_version, glsl_form, glsl_output, glsl_side,
                                               materials, scene, interface)
+        elif target == "wgsl":
+            got.output, got.interface = _wgsl(res.program, glsl_form, glsl_output, glsl_side, materials, scene,
+                                              interface)
         else:
             got.output = emit(res.program, target, node_id=node_id, create_node=create_node,
                               real64_order=real64_order)
@@ -157,16 +161,25 @@ def compile(sources, *, target: str = "bytes", optimise: bool = True, emit_ir: b
     return got
 
 
-def _glsl(program, version, form, output, side, materials, scene, interface):
-    from matc.backends.glsl import emit_glsl, interface_json
-    # the scene's lights, environment, layers and choices become the uniforms'
-    # initial values and the compute form's bake plane
-    context = None
+def _shader_context(scene):
+    """The context a shader's uniforms and bake plane come from: the scene's
+    lights, environment, layers and choices (None: the default)."""
     if isinstance(scene, str):
         from matc.readers.scene import load_scene
-        context = load_scene(scene).context()
-    elif scene is not None:         # a matc.readers.scene.Scene
-        context = scene.context()
+        return load_scene(scene).context()
+    return scene.context() if scene is not None else None      # a matc.readers.scene.Scene
+
+
+def _wgsl(program, form, output, side, materials, scene, interface):
+    from matc.backends.wgsl import emit_wgsl, interface_json
+    res = emit_wgsl(program, form=form, output=output, side=side, material=materials[0] if materials else None,
+                    context=_shader_context(scene), source_name=program.source)
+    return res.source.encode("utf-8", "backslashreplace"), interface_json(res) if interface else None
+
+
+def _glsl(program, version, form, output, side, materials, scene, interface):
+    from matc.backends.glsl import emit_glsl, interface_json
+    context = _shader_context(scene)
     res = emit_glsl(program, version=version, form=form, output=output, side=side,
                     material=materials[0] if materials else None, context=context, source_name=program.source)
     # backslashreplace: a file name that was not UTF-8

@@ -14,7 +14,8 @@ TARGETS = ["bytes", "json"]
 def _targets():
     # The GLSL back-end registers itself when it is there.
     import importlib.util
-    return TARGETS + (["glsl"] if importlib.util.find_spec("matc.backends.glsl") else [])
+    return TARGETS + (["glsl"] if importlib.util.find_spec("matc.backends.glsl") else []) \
+        + (["wgsl"] if importlib.util.find_spec("matc.backends.wgsl") else [])
 
 
 @click.command("compile", cls=RenamedOptions, renamed=(Renamed("--glsl-output", "--glsl-label"),))
@@ -40,14 +41,14 @@ def _targets():
               help="glsl: the #version the code targets (core profile).")
 @click.option("--glsl-form", type=click.Choice(["functions", "fragment", "compute", "points"]),
               default="functions", show_default=True,
-              help="glsl: functions to paste into a shader, or a complete fragment shader, compute "
+              help="glsl, wgsl: functions to paste into a shader, or a complete fragment shader, compute "
                    "shader baking an image, or compute shader over a buffer of points (see matc-glsl(7)).")
 @click.option("--glsl-label", "glsl_output", default="color", show_default=True,
-              help="glsl: the output label a complete shader computes.")
+              help="glsl, wgsl: the output label a complete shader computes.")
 @click.option("--glsl-side", type=click.Choice(["front", "back"]), default="front", show_default=True,
-              help="glsl: the side a compute shader bakes.")
+              help="glsl, wgsl: the side a compute shader bakes.")
 @click.option("--interface-out", type=click.Path(dir_okay=False),
-              help="glsl: also write the interface (surface members, uniforms, functions) as JSON here.")
+              help="glsl, wgsl: also write the interface (surface members, uniforms, functions) as JSON here.")
 @click.option("-m", "--material", "materials", multiple=True, help="Compile only this material (repeatable).")
 @click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True,
               help="How to read the inputs; auto goes by file extension and content.")
@@ -82,7 +83,7 @@ def command(files, target, out, opt, emit_what, node_id, create_node, real64_ord
     if res.stage == "check" and emit_what != "ir":
         n = sum(1 for d in res.diagnostics if d.level >= Severity.ERROR)
         click.echo(f"matc: {n} error{'s' if n != 1 else ''}; nothing written", err=True)
-    elif res.stage == "emit" and target != "glsl":
+    elif res.stage == "emit" and target not in ("glsl", "wgsl"):
         click.echo("matc: nothing written", err=True)
     if res.output is not None:
         try:
