@@ -9,16 +9,14 @@ the ``matc compile`` path.
 """
 from __future__ import annotations
 
-import contextlib
 import os
-import sys
 import threading
 import time
 from dataclasses import dataclass
 from typing import Optional
 
 from matc.diagnostics import MatcError, diag
-from matc.display import display
+from matc.engines.shader_inputs import quiet_stderr as _quiet_stderr, surface_records as _records
 
 _CONTEXT = None
 _CONTEXT_ERROR: Optional[str] = None
@@ -54,32 +52,6 @@ def gl_context():
         raise GlUnavailable(_CONTEXT_ERROR) from None
     _CONTEXT, _CONTEXT_THREAD, _CONTEXT_PID = ctx, threading.get_ident(), os.getpid()
     return ctx
-
-
-@contextlib.contextmanager
-def _quiet_stderr():
-    """File descriptor 2 into a temporary file while the driver loads: EGL and
-    Mesa write their warnings ("libEGL warning: ...") straight to it, and
-    looking for a driver must print nothing.  Yields a function giving the
-    lines they wrote (for the reason when no context comes of it)."""
-    import tempfile
-    lines: list[str] = []
-    try:
-        sys.stderr.flush()
-        saved = os.dup(2)
-    except (OSError, ValueError):       # no descriptor 2 at all: nothing to keep quiet
-        yield lambda: lines
-        return
-    with tempfile.TemporaryFile() as sink:
-        os.dup2(sink.fileno(), 2)
-        try:
-            yield lambda: lines
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-            sink.seek(0)
-            text = sink.read(4096).decode("utf-8", "replace")
-            lines.extend(display(line.strip()) for line in text.splitlines() if line.strip())
 
 
 def gl_available() -> tuple[bool, str]:
@@ -203,22 +175,6 @@ def _shader(source: str, timings: Optional[Timings]):
     return gl_context(), got
 
 
-def _rgba(img, names):
-    """The RGBA float32 texel array the GLSL bitmap interface wants: component
-    k is the image channel that evaluate.Image.channel finds for ``names[k]``
-    (so a grey image serves R, G and B); missing channels read 0 (alpha 1)."""
-    import numpy as np
-
-    h, w = img.height, img.width
-    out = np.zeros((h, w, 4), dtype=np.float32)
-    out[..., 3] = 1.0
-    for k, name in enumerate(names):
-        c = img.channel(name)
-        if c is not None:
-            out[..., k] = img.pixels[..., c]
-    return out
-
-
 def _texture(ctx, pixels, what: str):
     """A sampled rgba32f texture of ``pixels``: one image, so it must fit the
     driver's texture size (GlFailure says so; auto bakes with numpy)."""
@@ -238,8 +194,7 @@ def _bind_scene(shader, interface, material, context, dtype):
     """Textures and the uniforms the shader's initialisers cannot hold (they
     come from files): bitmaps, the environment image and its irradiance."""
     import moderngl
-    from matc.engines.evaluate import _Evaluator, _image
-    from matc.imageio.read import load_environment
+    from matc.engines.shader_inputs import irradiance, scene_texture
 
     ctx = gl_context()
     # Every uniform's value, set explicitly: initialisers cannot hold NaN, and
@@ -255,47 +210,18 @@ def _bind_scene(shader, interface, material, context, dtype):
         name = u["name"]
         if u["type"] != "sampler2D" or name not in shader:
             continue
-        if name == "matc_env_image":
-            env = context.environment
-            if env.kind != "image":
-                continue
-            img = load_environment(env.file or "")
-            px = _rgba(img, ("R", "G", "B", "A")) if img.pixels.shape[2] >= 3 else \
-                _rgba(img, ("color_r", "color_g", "color_b", "alpha"))
-            what = "the environment image"
-        else:
-            node = int(name.rsplit("_", 1)[1])
-            px = _rgba(_image(context, node), ("color_r", "color_g", "color_b", "color_a"))
-            what = f"the bitmap of node {node}"
-        tex = _texture(ctx, px, what)
+        got = scene_texture(name, context)
+        if got is None:
+            continue
+        tex = _texture(ctx, *got)
         tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
         tex.use(location=unit)
         shader[name] = unit
         textures.append(tex)
         unit += 1
     if "matc_env_irradiance" in shader and context.environment.kind == "image":
-        ev = _Evaluator(material, {}, context, dtype)
-        shader["matc_env_irradiance"].value = [tuple(float(c) for c in k) for k in ev.env_irradiance()]
+        shader["matc_env_irradiance"].value = irradiance(material, context, dtype)
     return textures
-
-
-def _records(material, points, context, layout, n):
-    """(N, stride) float32 surface records from evaluator-style ``points``."""
-    import numpy as np
-    from matc.engines.evaluate import _Evaluator, _vec
-
-    ev = _Evaluator(material, points, context, np.float32)
-    cols = []
-    for item in layout:
-        member, k = item["member"], item["floats"]
-        if member.startswith("layer_"):
-            layer = item["layer"]
-            vals = [ev.layer(layer, ch) for ch in range(3)]
-        else:
-            vals = list(_vec(points, member, (0.0, 0.0, 0.0)))
-        for v in vals[:k]:
-            cols.append(np.broadcast_to(np.asarray(v, dtype=np.float32), (n,)))
-    return np.stack(cols, axis=1) if cols else np.zeros((n, 0), np.float32)
 
 
 def evaluate_gl(material, output: str = "color", side: str = "front", *, points, context=None,
