@@ -40,6 +40,11 @@ class Glsl:
         return f"for (int {i} = 0; {bound}; {i}++) {{"
 
     # -- expressions ---------------------------------------------------------
+    def arithmetic(self, op: str, text: str, literal_operand: bool) -> tuple[str, str]:
+        """(the text of float ``text``, a helper it needs): GLSL's locals are
+        ``precise``, which is all the driver needs to be told."""
+        return text, ""
+
     def float_literal(self, f: float) -> str:
         return float_literal(f)
 
@@ -60,6 +65,9 @@ class Glsl:
 
     def to_float(self) -> str:
         return "float"
+
+    def sqrt(self) -> tuple[str, str]:
+        return "sqrt", ""
 
     def isnan(self) -> tuple[str, str]:
         """(the function, the library helper defining it, or "" for a built-in)."""

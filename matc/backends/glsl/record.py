@@ -149,7 +149,12 @@ class Recorder:
         kind = "bool" if op in ("<", "<=", ">", ">=", "==", "&&") else a.kind
         if a.value is not None and b.value is not None:
             return self.lit(_FOLD[op](a.value, b.value), kind)
-        return self.bind(f"{a.text} {op} {b.text}", kind)
+        text = f"{a.text} {op} {b.text}"
+        if kind == "float":
+            text, helper = self.lang.arithmetic(op, text, a.value is not None or b.value is not None)
+            if helper:
+                self.needs.helper(helper)
+        return self.bind(text, kind)
 
     def call(self, fn: str, *args, kind: str = "float", fold=None, helper: str = "") -> Expr:
         """``fn(args)``, or ``fold`` of literal arguments; ``helper``: the library
@@ -188,7 +193,8 @@ class Recorder:
         return self.call("matc_relu", a, helper="relu", fold=SCALAR.relu)
 
     def sqrt(self, a):
-        return self.call("sqrt", a, fold=SCALAR.sqrt)
+        fn, helper = self.lang.sqrt()
+        return self.call(fn, a, fold=SCALAR.sqrt, helper=helper)
 
     def isnan(self, a):
         fn, helper = self.lang.isnan()

@@ -66,6 +66,17 @@ class Wgsl(Glsl):
     def count_loop(self, i: str, bound: str) -> str:
         return f"for (var {i}: i32 = 0; {bound}; {i}++) {{"
 
+    def arithmetic(self, op: str, text: str, literal_operand: bool) -> tuple[str, str]:
+        """WGSL has no ``precise``, and Vulkan drivers apply their inexact
+        rewrites to what it leaves unmarked (Mesa: a*b + a*c into a*(b + c),
+        (x + 0.5) + 0.25 into x + 0.75).  The result of a product, and of an
+        operation on a literal, goes through ``matc_exact``, which XORs its bits
+        with a uniform zero that no compiler can see through, so no rewrite
+        spans two operations."""
+        if op == "*" or literal_operand:
+            return f"matc_exact({text})", "classify"
+        return text, ""
+
     def float_literal(self, f: float) -> str:
         return wgsl_literal(f)
 
@@ -89,6 +100,10 @@ class Wgsl(Glsl):
 
     def to_float(self) -> str:
         return "f32"
+
+    def sqrt(self) -> tuple[str, str]:
+        """Through matc_exact: a driver seeing 1 / sqrt(x) takes its approximate inverse square root."""
+        return "matc_sqrt", "classify"
 
     def isnan(self) -> tuple[str, str]:
         return "matc_isnan", "classify"

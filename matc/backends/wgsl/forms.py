@@ -23,8 +23,13 @@ POINTS_LOCAL = 64
 SCENE_GROUP, FORM_GROUP = 0, 1
 
 #: a uniform's GLSL type -> (WGSL type, alignment, size) in the uniform address space
-_UNIFORM_TYPES = {"int": ("i32", 4, 4), "vec3": ("vec3<f32>", 16, 12), "vec4": ("vec4<f32>", 16, 16),
+_UNIFORM_TYPES = {"int": ("i32", 4, 4), "uint": ("u32", 4, 4), "vec3": ("vec3<f32>", 16, 12), "vec4": ("vec4<f32>", 16, 16),
                   "ivec2": ("vec2<i32>", 8, 8)}
+
+
+#: the scene struct's first member, always there: matc_exact's opaque zero (the dialect's arithmetic)
+EXACT_ZERO = {"name": "matc_exact_zero", "type": "uint", "array": None, "value": 0,
+              "meaning": "always 0: matc_exact XORs results with it so that no compiler rewrites across them"}
 
 
 class WgslResult(NamedTuple):
@@ -85,7 +90,7 @@ def _surface_members(needs: Needs) -> list[tuple[str, str, str]]:
 def _resources(needs: Needs) -> tuple[str, dict, list]:
     """The scene struct, its binding and the textures' bindings: (WGSL, the
     interface's scene entry or None, its texture entries)."""
-    values = [u for u in needs.uniforms.values() if u["type"] != "sampler2D"]
+    values = [EXACT_ZERO] + [u for u in needs.uniforms.values() if u["type"] != "sampler2D"]
     textures = [u for u in needs.uniforms.values() if u["type"] == "sampler2D"]
     parts, scene = [], None
     binding = 0
@@ -248,8 +253,8 @@ def _compute_main(functions, needs, context, side):
 // The bake plane of evaluate.plane_points; row 0 of the image is the top (v near 1).
 fn matc_bake_surface(p: vec2<i32>, size: vec2<i32>) -> MatcSurface
 {{
-    let u = (f32(p.x) + 0.5) / f32(size.x);
-    let v = (f32(size.y - p.y) - 0.5) / f32(size.y);
+    let u = matc_exact(f32(p.x) + 0.5) / f32(size.x);
+    let v = matc_exact(f32(size.y - p.y) - 0.5) / f32(size.y);
     var s: MatcSurface;
     s.position = vec3<f32>(u, v, 0.0);
     s.normal = matc_bake.normal;

@@ -21,3 +21,21 @@ fn matc_finite3(p: vec3<f32>) -> bool
     return !(matc_isnan(p.x) || matc_isnan(p.y) || matc_isnan(p.z) || matc_isinf(p.x) || matc_isinf(p.y)
              || matc_isinf(p.z));
 }
+
+// The value of x, through a XOR with matc_scene.exact_zero (0, set by the
+// engine): no compiler can rewrite an operation across it, as WGSL's
+// missing 'precise' lets Vulkan drivers do (see matc-compile(1), WGSL).
+fn matc_exact(x: f32) -> f32
+{
+    return bitcast<f32>(bitcast<u32>(x) ^ matc_scene.exact_zero);
+}
+
+fn matc_exact3(v: vec3<f32>) -> vec3<f32>
+{
+    return vec3<f32>(matc_exact(v.x), matc_exact(v.y), matc_exact(v.z));
+}
+
+fn matc_sqrt(x: f32) -> f32
+{
+    return matc_exact(sqrt(x));
+}

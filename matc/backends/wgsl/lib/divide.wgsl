@@ -1,7 +1,9 @@
+// needs: classify
 // xp.div: IEEE 754 division.  Compilers fold a division by a constant 0.0, or
 // of one, to 0.0; here x / 0 is a signed infinity, 0 / x a signed zero,
 // 0 / 0 and inf / inf NaN, and NaN propagates.  Only finite, non-zero
-// operands reach the driver's division.
+// operands reach the driver's division, through matc_exact (a driver must not
+// see 1 / sqrt(x) and take its approximate reciprocal square root).
 fn matc_divide(a: f32, b: f32) -> f32
 {
     let sign = (bitcast<u32>(a) ^ bitcast<u32>(b)) & 0x80000000u;
@@ -14,5 +16,5 @@ fn matc_divide(a: f32, b: f32) -> f32
     if (a == 0.0 || matc_isinf(b)) {
         return bitcast<f32>(sign);
     }
-    return a / b;
+    return matc_exact(a) / matc_exact(b);
 }

@@ -1,9 +1,9 @@
-// needs: noise_tables
+// needs: noise_tables classify
 // fmod(x, 256), in (-256, 256), exactly, as noise.wrap: for a power of two it
 // is x - 256 * trunc(x / 256), every step exact.
 fn matc_wrap(x: f32) -> f32
 {
-    return x - matc_period * trunc(x / matc_period);
+    return x - matc_exact(matc_period * trunc(x / matc_period));
 }
 
 fn matc_hash3(i: i32, j: i32, k: i32) -> i32

@@ -1,0 +1,393 @@
+"""Run matc's WGSL on a WebGPU device (matc.engines.wgpu_device): the
+``compute`` and ``points`` forms of matc.backends.wgsl, bound as their
+interface says (the scene struct's bytes at its offsets, bitmaps as
+rgba32float textures).
+
+This is the ``wgpu`` bake engine and the test oracle for the WGSL back-end,
+as matc.engines.gl_compute is for GLSL: the same material and the same
+surface points, once through the numpy evaluator and once through the
+device.  numpy and wgpu are imported here only, never on ``matc compile``.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Optional
+
+from matc.diagnostics import MatcError, diag
+from matc.engines.shader_inputs import irradiance, scene_texture, surface_records
+from matc.engines.wgpu_device import (WgpuFailure, WgpuUnavailable, adapter_description, guarded, image_tiles,
+                                      points_chunk, wgpu_device, wgpu_limits, wgpu_refusal)
+
+#: Points per band of a bake: one dispatch and one read-back each (4 MiB of rgba32float).
+WGPU_BAND_POINTS = 1 << 18
+
+
+@dataclass
+class Timings:
+    compile_s: float = 0.0
+    run_s: float = 0.0
+
+
+class ShaderError(MatcError):
+    pass
+
+
+def _usage(*names):
+    import wgpu
+    flags = 0
+    for n in names:
+        flags |= getattr(wgpu.BufferUsage, n)
+    return flags
+
+
+def _buffer(size: int, *usage: str):
+    return guarded(f"to make a buffer of {size} bytes", wgpu_device().create_buffer,
+                   size=max(16, -(-size // 16) * 16), usage=_usage(*usage))
+
+
+def _scene_bytes(scene: dict, material, context) -> bytes:
+    """The scene struct's bytes: each member's value at its offset (NaN and
+    -0.0 as they are: no initialiser stands between)."""
+    import numpy as np
+    buf = bytearray(scene["size"])
+    image_env = context.environment.kind == "image"
+    for m in scene["members"]:
+        value = m["value"]
+        if m["name"] == "matc_env_irradiance" and image_env:
+            value = irradiance(material, context, np.float32)
+        if value is None:
+            continue
+        items = value if m["array"] else [value]
+        for k, item in enumerate(items):
+            off = m["offset"] + k * (m["stride"] or 0)
+            dtype = {"int": np.int32, "uint": np.uint32}.get(m["type"], np.float32)
+            with np.errstate(over="ignore"):
+                raw = np.asarray(item, dtype=dtype).tobytes()
+            buf[off:off + len(raw)] = raw
+    return bytes(buf)
+
+
+def _texture(pixels, what: str):
+    import numpy as np
+    import wgpu
+    h, w = pixels.shape[:2]
+    limit = wgpu_limits().texture
+    if w > limit or h > limit:
+        raise WgpuFailure(f"{what} is {w}x{h}, larger than the WebGPU device's texture size limit of "
+                          f"{limit}x{limit}")
+    dev = wgpu_device()
+    tex = guarded(f"to make a texture of {what}", dev.create_texture, size=(w, h, 1), format="rgba32float",
+                  usage=wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.COPY_DST)
+    data = np.ascontiguousarray(pixels, dtype=np.float32)
+    guarded(f"to fill a texture of {what}", dev.queue.write_texture, {"texture": tex}, data,
+            {"bytes_per_row": w * 16, "rows_per_image": h}, (w, h, 1))
+    return tex
+
+
+def _scene_group(interface, material, context):
+    """(bind group layout entries, bind group entries, kept resources) of group 0."""
+    import wgpu
+    stage = wgpu.ShaderStage.COMPUTE
+    layout, entries, keep = [], [], []
+    scene = interface["scene"]
+    if scene is not None:
+        buf = _buffer(scene["size"], "UNIFORM", "COPY_DST")
+        wgpu_device().queue.write_buffer(buf, 0, _scene_bytes(scene, material, context))
+        layout.append({"binding": scene["binding"], "visibility": stage, "buffer": {"type": "uniform"}})
+        entries.append({"binding": scene["binding"], "resource": {"buffer": buf}})
+        keep.append(buf)
+    for t in interface["textures"]:
+        got = scene_texture(t["name"], context)
+        tex = _texture(*got) if got is not None else _texture(_blank(), "an unused environment image")
+        layout.append({"binding": t["binding"], "visibility": stage,
+                       "texture": {"sample_type": "unfilterable-float", "view_dimension": "2d"}})
+        entries.append({"binding": t["binding"], "resource": tex.create_view()})
+        keep.append(tex)
+    return layout, entries, keep
+
+
+def _blank():
+    import numpy as np
+    return np.zeros((1, 1, 4), np.float32)
+
+
+_PIPELINES: dict = {}       # (source, form) -> (pipeline, group layouts)
+
+
+class _Bound:
+    """A form's shader, compiled once, with its scene (group 0) bound."""
+
+    def __init__(self, res, form_layout, material, context, timings=None):
+        dev = wgpu_device()
+        scene_layout, scene_entries, self.keep = _scene_group(res.interface, material, context)
+        key = (res.source, repr(form_layout), repr(scene_layout))
+        got = _PIPELINES.get(key)
+        if got is None:
+            t0 = time.perf_counter()
+            try:
+                module = dev.create_shader_module(code=res.source)
+            except Exception as e:      # naga's report, with the line and column
+                raise ShaderError([diag("E901", f"the WebGPU shader compiler refused the generated WGSL: {e}")]) \
+                    from None
+            layouts = [guarded("to lay out the shader's resources", dev.create_bind_group_layout, entries=e)
+                       for e in (scene_layout, form_layout)]
+            pipeline = guarded("to make the compute pipeline", dev.create_compute_pipeline,
+                               layout=dev.create_pipeline_layout(bind_group_layouts=layouts),
+                               compute={"module": module, "entry_point": "main"})
+            if timings is not None:
+                timings.compile_s += time.perf_counter() - t0
+            if len(_PIPELINES) > 32:
+                _PIPELINES.clear()
+            got = _PIPELINES[key] = (pipeline, layouts)
+        self.pipeline, self.layouts = got
+        self.scene = guarded("to bind the scene", dev.create_bind_group, layout=self.layouts[0],
+                             entries=scene_entries)
+
+    def dispatch(self, form_entries, groups: tuple, doing: str):
+        dev = wgpu_device()
+        group = guarded(doing, dev.create_bind_group, layout=self.layouts[1], entries=form_entries)
+        enc = dev.create_command_encoder()
+        cp = enc.begin_compute_pass()
+        cp.set_pipeline(self.pipeline)
+        cp.set_bind_group(0, self.scene)
+        cp.set_bind_group(1, group)
+        cp.dispatch_workgroups(*groups)
+        cp.end()
+        guarded(doing, dev.queue.submit, [enc.finish()])
+
+    def close(self):
+        for r in self.keep:
+            getattr(r, "destroy", lambda: None)()
+        self.keep = []
+
+
+# --------------------------------------------------------------------------- the forms
+
+
+def _storage(binding: int, kind: str) -> dict:
+    import wgpu
+    return {"binding": binding, "visibility": wgpu.ShaderStage.COMPUTE, "buffer": {"type": kind}}
+
+
+class PointsShader:
+    """The ``points`` form of one output side, emitted, compiled and bound once."""
+
+    def __init__(self, material, output, side, context, timings=None):
+        from matc.backends.wgsl import emit_wgsl
+        from matc.ir.fragments import Program
+
+        res = emit_wgsl(Program((material,)), form="points", material=material.name, output=output, side=side,
+                        context=context)
+        info = res.interface["points"]
+        layers = {l["member"]: l["layer"] for l in res.interface["layers"]}
+        self.layout = [dict(item, layer=layers.get(item["member"])) for item in info["points"]["layout"]]
+        self.stride = info["points"]["stride_floats"]
+        self.local = info["local_size"][0]
+        self.material, self.context = material, context
+        form = [_storage(0, "read-only-storage"), _storage(1, "storage"), _storage(2, "uniform")]
+        self.bound = _Bound(res, form, material, context, timings)
+
+    def __call__(self, points, timings=None):
+        import numpy as np
+
+        n = len(np.atleast_1d(points["u"]))
+        records = surface_records(self.material, points, self.context, self.layout, n)
+        out = np.empty((n, 3), dtype=np.float32)
+        t0 = time.perf_counter()
+        chunk = points_chunk(self.stride, self.local)
+        size = min(n, chunk)
+        bufs = [_buffer(size * self.stride * 4, "STORAGE", "COPY_DST"), _buffer(size * 12, "STORAGE", "COPY_SRC"),
+                _buffer(16, "UNIFORM", "COPY_DST")]
+        queue = wgpu_device().queue
+        try:
+            entries = [{"binding": k, "resource": {"buffer": b}} for k, b in enumerate(bufs)]
+            for s in range(0, n, chunk):
+                e = min(n, s + chunk)
+                queue.write_buffer(bufs[0], 0, np.ascontiguousarray(records[s:e]))
+                queue.write_buffer(bufs[2], 0, np.array([e - s, 0, 0, 0], dtype=np.uint32))
+                self.bound.dispatch(entries, (-(-(e - s) // self.local), 1, 1), f"to evaluate {e - s} points")
+                got = guarded(f"to read back {e - s} points", queue.read_buffer, bufs[1], 0, (e - s) * 12)
+                out[s:e] = np.frombuffer(got, dtype=np.float32).reshape(-1, 3)
+        finally:
+            for b in bufs:
+                b.destroy()
+        if timings is not None:
+            timings.run_s += time.perf_counter() - t0
+        return out
+
+    def close(self):
+        self.bound.close()
+
+
+def evaluate_wgpu(material, output: str = "color", side: str = "front", *, points, context=None,
+                  timings: Optional[Timings] = None):
+    """evaluate.evaluate on the WebGPU device: the same material, points and
+    context, through the ``points`` form.  float32 only.  Raises MatcError as
+    evaluate does (E700, E701), WgpuUnavailable without a device."""
+    from matc.engines.evaluate import check_context, output_root
+    from matc.ir.context import BakeContext
+
+    context = context or BakeContext()
+    output_root(material, output, side)
+    problems = check_context(material, output, side, context, points)
+    if problems:
+        raise MatcError(problems)
+    shader = PointsShader(material, output, side, context, timings)
+    try:
+        return shader(points, timings)
+    finally:
+        shader.close()
+
+
+class ComputeBands:
+    """One bake through the ``compute`` form, compiled once and dispatched tile
+    by tile: each tile's image is the pixels [origin, origin + its size) of
+    the whole plane (the form's own uniform says which), so tiles of any size
+    give the pixels of one dispatch over the plane, and memory stays bounded."""
+
+    def __init__(self, material, settings, context, timings=None):
+        import wgpu
+        from matc.backends.wgsl import emit_wgsl
+        from matc.ir.fragments import Program
+
+        res = emit_wgsl(Program((material,)), form="compute", material=material.name, output=settings.label,
+                        side=settings.side, context=context)
+        info = res.interface["compute"]
+        stage = wgpu.ShaderStage.COMPUTE
+        form = [{"binding": 0, "visibility": stage,
+                 "storage_texture": {"access": "write-only", "format": "rgba32float", "view_dimension": "2d"}},
+                _storage(1, "uniform")]
+        self.bound = _Bound(res, form, material, context, timings)
+        self.bake = info["bake"]
+        self.local = tuple(info["local_size"][:2])
+        self.uniform = _buffer(self.bake["size"], "UNIFORM", "COPY_DST")
+        self.width, self.height = settings.width, settings.height
+        self.images: dict = {}          # tile (width, height) -> storage texture
+        self.description = f"compute form, {adapter_description()}"
+
+    def _bake_bytes(self, origin, whole) -> bytes:
+        import numpy as np
+        buf = bytearray(self.bake["size"])
+        for m in self.bake["members"]:
+            value = {"origin": origin, "whole": whole}.get(m["name"], m["value"])
+            raw = np.asarray(value, dtype=np.int32 if m["type"] == "ivec2" else np.float32).tobytes()
+            buf[m["offset"]:m["offset"] + len(raw)] = raw
+        return bytes(buf)
+
+    def __call__(self, rows):
+        import numpy as np
+
+        y0, y1 = rows
+        out = np.empty((y1 - y0, self.width, 3), dtype=np.float32)
+        for x0, t0, x1, t1 in image_tiles(self.width, y1 - y0, self.local):
+            out[t0:t1, x0:x1] = self.tile(x0, y0 + t0, x1 - x0, t1 - t0)
+        return out
+
+    def tile(self, x0: int, y0: int, w: int, h: int):
+        import numpy as np
+        import wgpu
+
+        dev = wgpu_device()
+        img = self.images.get((w, h))
+        if img is None:
+            img = self.images[(w, h)] = guarded(
+                f"to make a {w}x{h} image", dev.create_texture, size=(w, h, 1), format="rgba32float",
+                usage=wgpu.TextureUsage.STORAGE_BINDING | wgpu.TextureUsage.COPY_SRC)
+        dev.queue.write_buffer(self.uniform, 0, self._bake_bytes((x0, y0), (self.width, self.height)))
+        lx, ly = self.local
+        entries = [{"binding": 0, "resource": img.create_view()},
+                   {"binding": 1, "resource": {"buffer": self.uniform}}]
+        self.bound.dispatch(entries, (-(-w // lx), -(-h // ly), 1), f"to bake a {w}x{h} tile at ({x0}, {y0})")
+        data = guarded(f"to read back a {w}x{h} tile", dev.queue.read_texture, {"texture": img},
+                       {"bytes_per_row": w * 16, "rows_per_image": h}, (w, h, 1))
+        return np.frombuffer(data, dtype=np.float32).reshape(h, w, 4)[..., :3]
+
+    def close(self):
+        for t in self.images.values():
+            t.destroy()
+        self.images = {}
+        self.uniform.destroy()
+        self.bound.close()
+
+
+def bake_image_wgpu(material, output: str = "color", side: str = "front", *, width: int, height: int,
+                    context=None, timings: Optional[Timings] = None):
+    """The ``compute`` form over the whole width x height plane (in tiles
+    where the device needs them), read back as (height, width, 3) float32."""
+    import numpy as np
+    from matc.engines.bands import BakeSettings
+    from matc.ir.context import BakeContext
+
+    settings = BakeSettings(label=output, side=side, width=width, height=height, engine="wgpu")
+    bands = ComputeBands(material, settings, context or BakeContext(), timings)
+    try:
+        t0 = time.perf_counter()
+        img = np.ascontiguousarray(bands((0, height)))
+        if timings is not None:
+            timings.run_s += time.perf_counter() - t0
+        return img
+    finally:
+        bands.close()
+
+
+# --------------------------------------------------------------------------- the bake engine
+
+
+class _PointBands:
+    """A supersampled bake through the ``points`` form, box-filtered as the
+    numpy engine filters."""
+
+    def __init__(self, material, settings, context):
+        self.settings, self.context = settings, context
+        self.shader = PointsShader(material, settings.label, settings.side, context)
+        self.description = f"points form, {adapter_description()}"
+
+    def __call__(self, rows):
+        import numpy as np
+        from matc.engines.bands import sample_mean
+        from matc.engines.evaluate import plane_points
+
+        s = self.settings
+        pts = plane_points(s.width, s.height, context=self.context, samples=s.samples, rows=rows, side=s.side,
+                           dtype=np.float32)
+        vals = self.shader(pts)
+        n = rows[1] - rows[0]
+        return sample_mean(vals.reshape(n, s.width, s.samples, 3), 2, np.float32)
+
+    def close(self):
+        self.shader.close()
+
+
+def _unusable(settings) -> Optional[str]:
+    if settings.precision != "float32":
+        return f"it computes in float32 (WGSL f32), not {settings.precision}"
+    return wgpu_refusal()
+
+
+def _start(material, settings, context):
+    why = _unusable(settings)
+    if why is not None:
+        raise MatcError([diag("E901", f"--engine wgpu: {why}; use --engine numpy"
+                              + (" (or --precision float32)" if settings.precision != "float32" else ""))])
+    cls = ComputeBands if settings.samples == 1 else _PointBands
+    return cls(material, settings, context)
+
+
+def wgpu_bake_engine(material, settings, context, rows):
+    """matc.engines.bands's engine contract through the WGSL of the same
+    material on the same points; a whole bake goes through ``start``."""
+    band = _start(material, settings, context)
+    try:
+        return band(rows)
+    finally:
+        band.close()
+
+
+wgpu_bake_engine.start = _start
+wgpu_bake_engine.unusable = _unusable
+wgpu_bake_engine.band_points = WGPU_BAND_POINTS
+wgpu_bake_engine.thread_safe = False        # one device and queue, dispatches in order
+
+__all__ = ["ComputeBands", "PointsShader", "ShaderError", "Timings", "WgpuFailure", "WgpuUnavailable",
+           "bake_image_wgpu", "evaluate_wgpu", "wgpu_bake_engine"]
