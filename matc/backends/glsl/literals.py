@@ -31,26 +31,23 @@ def float32_bits(x: float) -> int:
     return struct.unpack("<I", struct.pack("<f", x))[0]
 
 
-def _f32(bits: int):
-    from fractions import Fraction
-    return Fraction(struct.unpack("<f", struct.pack("<I", bits))[0])
+def _f32(bits: int) -> float:
+    return struct.unpack("<f", struct.pack("<I", bits))[0]
 
 
-def _nearest_float32_exact(d, f: float) -> bool:
-    """Whether the decimal ``d`` lies strictly inside the rounding interval of the
-    finite, non-zero float32 ``f``, so that every correct parser (strtof, or
-    strtod and then a cast) reads ``d`` as ``f``."""
-    from fractions import Fraction
+def _nearest_float32_exact(text: str, f: float) -> bool:
+    """Whether the decimal ``text`` lies strictly inside the rounding interval
+    of the finite, non-zero float32 ``f``, so that every correct parser
+    (strtof, or strtod and then a cast) reads it as ``f``.  In float64, which
+    is exact here: the interval's ends (midpoints of float32 neighbours) are
+    float64 values, and strtod is monotonic, so float(text) strictly between
+    them puts the decimal, and its float64, strictly between them (the
+    Fractions this replaced cost most of a shader's generation time)."""
     bits = float32_bits(abs(f))
-    mag, d = Fraction(abs(f)), abs(d)
+    mag = abs(f)
     below = _f32(bits - 1)
     above = _f32(bits + 1) if bits < 0x7F7FFFFF else mag + (mag - below)   # FLT_MAX: same spacing
-    return (below + mag) / 2 < d < (above + mag) / 2 and (d > 0) == (f != 0)
-
-
-def _fraction(text: str):
-    from fractions import Fraction
-    return Fraction(text)
+    return (below + mag) / 2 < abs(float(text)) < (above + mag) / 2
 
 
 def float_literal(x: float) -> str:
@@ -60,6 +57,19 @@ def float_literal(x: float) -> str:
     which drivers flush) are written as their bit pattern."""
     f = to_float32(x)
     bits = float32_bits(f)
+    got = _LITERALS.get(bits)       # by bits: 0.0 and -0.0 are equal as keys
+    if got is None:
+        if len(_LITERALS) > 1 << 16:
+            _LITERALS.clear()
+        got = _LITERALS[bits] = _literal(f, bits)
+    return got
+
+
+#: float32 bits -> literal: a ramp's positions are printed once per look-up
+_LITERALS: dict[int, str] = {}
+
+
+def _literal(f: float, bits: int) -> str:
     exp = (bits >> 23) & 0xFF
     if f != f or exp == 0xFF or exp == 0 and bits & 0x7FFFFF or bits == 0x80000000:
         return f"uintBitsToFloat(0x{bits:08x}u)"
@@ -67,7 +77,7 @@ def float_literal(x: float) -> str:
         return "0.0"
     for p in range(1, 10):
         s = f"{f:.{p}g}"
-        if to_float32(float(s)) == f and _nearest_float32_exact(_fraction(s), f):
+        if to_float32(float(s)) == f and _nearest_float32_exact(s, f):
             break
     else:  # pragma: no cover - 9 significant digits always round-trip a float32
         s = f"{f:.9g}"
