@@ -18,7 +18,9 @@ threads at once (see bake_bands), any other one band at a time.  Optional
 attributes: ``start(material, settings, context)`` returns the function of
 ``rows`` for one whole bake (set up once: a compiled shader), with an
 optional ``close()``; ``band_points``, the band size it prefers;
-``unusable(settings)``, why it cannot bake ``settings`` here (None: it can).
+``unusable(settings)``, why it cannot bake ``settings`` here (None: it can);
+``auto_skip(settings)``, why auto should not take it though it can (wgpu on a
+CPU adapter, slower than numpy).
 "numpy" is :func:`numpy_engine`, the reference.  A plug-in registers itself
 from its own module ``matc.engines.plugins.<name>`` (see matc.engines.registry), which
 :func:`get_engine` imports on demand (so ``--engine gl`` loads
@@ -238,7 +240,9 @@ def resolve_engine(settings: BakeSettings, material: Optional[Material] = None) 
         if name == engines.REFERENCE:
             break
         try:
-            why = getattr(get_engine(name), "unusable", lambda s: None)(settings)
+            fn = get_engine(name)
+            why = getattr(fn, "unusable", lambda s: None)(settings) \
+                or getattr(fn, "auto_skip", lambda s: None)(settings)
         except MatcError:
             why = "not installed"
         if why is None:

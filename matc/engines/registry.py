@@ -17,8 +17,12 @@ AUTO = "auto"
 REFERENCE = "numpy"
 
 #: auto takes the first of these that can bake the settings (gl: the GLSL
-#: compute form on a GL driver; numpy everywhere).
-AUTO_ORDER = ("gl", REFERENCE)
+#: compute form on a GL driver; wgpu: the WGSL one on a WebGPU adapter, where
+#: there is no GL (macOS, Windows), but not on a CPU adapter; numpy everywhere).
+#: Measured here, 2048² of bench/materials/noise_ramp_light.mat
+#: (bench/bench_wgpu.py): gl on llvmpipe fastest, then numpy, then wgpu on
+#: lavapipe, a CPU Vulkan driver (README, "Engines").
+AUTO_ORDER = ("gl", "wgpu", REFERENCE)
 
 def plugin_names() -> list[str]:
     """The engine modules in the matc package, installed or not (not imported)."""
@@ -50,5 +54,6 @@ def installed() -> list[str]:
 def help_text() -> str:
     """--engine's help: what auto means and what is installed here."""
     others = " or ".join(n for n in AUTO_ORDER if n != REFERENCE)
-    return (f"Evaluator. auto: {others} where it can bake the settings (a GL driver, float32), else numpy; "
+    return (f"Evaluator. auto: {others} where it can bake the settings (a GL driver or a GPU WebGPU adapter, "
+            "float32), else numpy; "
             f"numpy: the reference. Installed here: {', '.join(installed())}.")

@@ -16,8 +16,8 @@ from typing import Optional
 
 from matc.diagnostics import MatcError, diag
 from matc.engines.shader_inputs import irradiance, scene_texture, surface_records
-from matc.engines.wgpu_device import (WgpuFailure, WgpuUnavailable, adapter_description, guarded, image_tiles,
-                                      points_chunk, wgpu_device, wgpu_limits, wgpu_refusal)
+from matc.engines.wgpu_device import (WgpuFailure, WgpuUnavailable, adapter_description, adapter_type, guarded,
+                                      image_tiles, points_chunk, wgpu_device, wgpu_limits, wgpu_refusal)
 
 #: Points per band of a bake: one dispatch and one read-back each (4 MiB of rgba32float).
 WGPU_BAND_POINTS = 1 << 18
@@ -384,7 +384,15 @@ def wgpu_bake_engine(material, settings, context, rows):
         band.close()
 
 
+def _auto_skip(settings) -> Optional[str]:
+    """A CPU adapter (lavapipe) bakes slower than numpy here (bench/bench_wgpu.py): auto takes numpy."""
+    if adapter_type() == "CPU":
+        return f"a CPU adapter ({adapter_description()}) bakes slower than numpy"
+    return None
+
+
 wgpu_bake_engine.start = _start
+wgpu_bake_engine.auto_skip = _auto_skip
 wgpu_bake_engine.unusable = _unusable
 wgpu_bake_engine.band_points = WGPU_BAND_POINTS
 wgpu_bake_engine.thread_safe = False        # one device and queue, dispatches in order

@@ -72,7 +72,7 @@ def _open():
         raise WgpuUnavailable(f"no WebGPU device ({DRIVER_HINT}): {error}" + (f" ({extra})" if extra else ""))
     info = adapter.info
     desc = f"{info.get('device', '?')}, {info.get('description', '')}, {info.get('backend_type', '?')}"
-    return device, desc.replace(", ,", ",")
+    return device, desc.replace(", ,", ","), str(info.get("adapter_type", ""))
 
 
 def wgpu_device():
@@ -94,8 +94,15 @@ def wgpu_device():
 
 
 def adapter_description() -> str:
+    """The adapter, its driver and its API ("llvmpipe (LLVM 15.0.6, 256 bits), Mesa 22.3.6, Vulkan")."""
     wgpu_device()
     return _DEVICE[1]
+
+
+def adapter_type() -> str:
+    """wgpu's adapter type: DiscreteGPU, IntegratedGPU, CPU (lavapipe), Unknown."""
+    wgpu_device()
+    return _DEVICE[2]
 
 
 def wgpu_refusal() -> Optional[str]:
