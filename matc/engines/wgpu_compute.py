@@ -15,9 +15,10 @@ from dataclasses import dataclass
 from typing import Optional
 
 from matc.diagnostics import MatcError, diag
+from matc.engines import wgpu_device as device      # its limits read through the module (tests replace them)
 from matc.engines.shader_inputs import irradiance, scene_texture, surface_records
 from matc.engines.wgpu_device import (WgpuFailure, WgpuUnavailable, adapter_description, adapter_type, guarded,
-                                      image_tiles, points_chunk, wgpu_device, wgpu_limits, wgpu_refusal)
+                                      image_tiles, points_chunk, wgpu_device, wgpu_refusal)
 
 #: Points per band of a bake: one dispatch and one read-back each (4 MiB of rgba32float).
 WGPU_BAND_POINTS = 1 << 18
@@ -72,7 +73,7 @@ def _texture(pixels, what: str):
     import numpy as np
     import wgpu
     h, w = pixels.shape[:2]
-    limit = wgpu_limits().texture
+    limit = device.wgpu_limits().texture
     if w > limit or h > limit:
         raise WgpuFailure(f"{what} is {w}x{h}, larger than the WebGPU device's texture size limit of "
                           f"{limit}x{limit}")

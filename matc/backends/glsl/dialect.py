@@ -40,10 +40,11 @@ class Glsl:
         return f"for (int {i} = 0; {bound}; {i}++) {{"
 
     # -- expressions ---------------------------------------------------------
-    def arithmetic(self, op: str, text: str, literal_operand: bool) -> tuple[str, str]:
-        """(the text of float ``text``, a helper it needs): GLSL's locals are
-        ``precise``, which is all the driver needs to be told."""
-        return text, ""
+    def arithmetic(self, op: str, a, b) -> tuple[str, str]:
+        """(the text of float ``a op b``, a helper it needs; ``a`` and ``b``
+        are record.Expr): GLSL's locals are ``precise``, which is all the driver
+        needs to be told."""
+        return f"{a.text} {op} {b.text}", ""
 
     def float_literal(self, f: float) -> str:
         return float_literal(f)

@@ -151,7 +151,7 @@ class Recorder:
             return self.lit(_FOLD[op](a.value, b.value), kind)
         text = f"{a.text} {op} {b.text}"
         if kind == "float":
-            text, helper = self.lang.arithmetic(op, text, a.value is not None or b.value is not None)
+            text, helper = self.lang.arithmetic(op, a, b)
             if helper:
                 self.needs.helper(helper)
         return self.bind(text, kind)

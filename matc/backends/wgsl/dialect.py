@@ -66,16 +66,23 @@ class Wgsl(Glsl):
     def count_loop(self, i: str, bound: str) -> str:
         return f"for (var {i}: i32 = 0; {bound}; {i}++) {{"
 
-    def arithmetic(self, op: str, text: str, literal_operand: bool) -> tuple[str, str]:
+    def arithmetic(self, op: str, a, b) -> tuple[str, str]:
         """WGSL has no ``precise``, and Vulkan drivers apply their inexact
         rewrites to what it leaves unmarked (Mesa: a*b + a*c into a*(b + c),
-        (x + 0.5) + 0.25 into x + 0.75).  The result of a product, and of an
-        operation on a literal, goes through ``matc_exact``, which XORs its bits
-        with a uniform zero that no compiler can see through, so no rewrite
-        spans two operations."""
-        if op == "*" or literal_operand:
+        (x + 0.5) + 0.25 into x + 0.75, x - x into 0, x * 0 into 0).  The
+        result of a product, and of an operation on a literal, goes through
+        ``matc_exact``, which XORs its bits with a uniform zero that no compiler
+        can see through, so no rewrite spans two operations; so do a zero
+        operand and the second of two equal ones, so that none sees x - x or
+        x * 0 either."""
+        literal = a.value is not None or b.value is not None
+        left, right = (f"matc_exact({e.text})" if e.value == 0.0 else e.text for e in (a, b))
+        if a.text == b.text:
+            right = f"matc_exact({b.text})"
+        text = f"{left} {op} {right}"
+        if op == "*" or literal:
             return f"matc_exact({text})", "classify"
-        return text, ""
+        return text, "classify" if right != b.text else ""
 
     def float_literal(self, f: float) -> str:
         return wgsl_literal(f)
