@@ -255,3 +255,18 @@ def test_a_missing_wgpu_says_what_to_install(tmp_path, monkeypatch):
     with pytest.raises(wgpu_device.WgpuUnavailable) as e:
         wgpu_device._open()
     assert "pip install 'matc[wgpu]'" in str(e.value)
+
+
+@pytest.mark.gl
+def test_gl_still_bakes_after_wgpu_in_the_same_process():
+    """wgpu's GL backend made its own EGL context current, and the GL engine's
+    next texture failed ("cannot create texture"): only Vulkan, Metal and DX12."""
+    require_wgpu()
+    from matc.engines.gl_compute import gl_refusal
+    if gl_refusal() is not None:
+        pytest.skip(gl_refusal())
+    m = material()
+    s = BakeSettings(width=16, height=16)
+    want = bake_array(m, s)
+    for engine in ("gl", "wgpu", "gl"):
+        assert np.array_equal(bits(bake_array(m, dataclasses.replace(s, engine=engine))), bits(want)), engine

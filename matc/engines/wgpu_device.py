@@ -58,6 +58,7 @@ def _open():
         raise WgpuUnavailable(f"wgpu is not installed ({INSTALL})") from None
     with quiet_stderr() as said:
         try:
+            _primary_backends_only()
             adapter = wgpu.gpu.request_adapter_sync(power_preference="high-performance")
             device = None
             if adapter is not None:
@@ -73,6 +74,17 @@ def _open():
     info = adapter.info
     desc = f"{info.get('device', '?')}, {info.get('description', '')}, {info.get('backend_type', '?')}"
     return device, desc.replace(", ,", ","), str(info.get("adapter_type", ""))
+
+
+def _primary_backends_only() -> None:
+    """Vulkan, Metal and DX12, never wgpu's GL backend: that makes its own EGL
+    context current on this thread, and the GL engine's moderngl context
+    stops working under it ("cannot create texture")."""
+    try:
+        from wgpu.backends.wgpu_native.extras import set_instance_extras
+    except ImportError:         # another wgpu backend: nothing to choose
+        return
+    set_instance_extras(backends=["Primary"])
 
 
 def wgpu_device():
