@@ -97,6 +97,7 @@ class Recorder:
         self.indent = "    "
         self.n = 0
         self.known: dict = {}           # (kind, text) -> the local holding it: one node per value
+        self.literals: dict = {}        # (float, its sign) -> its literal (a ramp's look-ups print them often)
 
     # -- nodes ---------------------------------------------------------------
     @contextlib.contextmanager
@@ -118,8 +119,13 @@ class Recorder:
             return Expr(self, "true" if x else "false", "bool", bool(x))
         if kind == "int":
             return Expr(self, str(int(x)), "int", int(x))
-        f = to_float32(float(x))
-        return Expr(self, self.lang.float_literal(f), "float", f)
+        x = float(x)
+        key = (x, math.copysign(1.0, x))        # -0.0 apart from 0.0; NaN never hits (NaN != NaN)
+        got = self.literals.get(key)
+        if got is None:
+            f = to_float32(x)
+            got = self.literals[key] = Expr(self, self.lang.float_literal(f), "float", f)
+        return got
 
     def leaf(self, text: str, kind: str = "float") -> Expr:
         return Expr(self, text, kind)
