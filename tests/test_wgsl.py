@@ -105,7 +105,8 @@ def test_the_scene_struct_always_holds_the_exact_zero_first():
     res = emit_wgsl(_program(ROOT / "matc" / "data" / "stdlib_materials" / "plain_gray.mat"))
     first = res.interface["scene"]["members"][0]
     assert (first["name"], first["offset"], first["value"]) == ("matc_exact_zero", 0, 0)
-    assert "var<uniform> matc_scene: MatcScene;" in res.source
+    # storage, not uniform: lavapipe inlined a uniform zero and undid matc_exact (1 - (1 - x) became x)
+    assert "var<storage, read> matc_scene: MatcScene;" in res.source
 
 
 def test_products_go_through_matc_exact():

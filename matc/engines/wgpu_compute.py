@@ -93,9 +93,9 @@ def _scene_group(interface, material, context):
     layout, entries, keep = [], [], []
     scene = interface["scene"]
     if scene is not None:
-        buf = _buffer(scene["size"], "UNIFORM", "COPY_DST")
+        buf = _buffer(scene["size"], "STORAGE", "COPY_DST")
         wgpu_device().queue.write_buffer(buf, 0, _scene_bytes(scene, material, context))
-        layout.append({"binding": scene["binding"], "visibility": stage, "buffer": {"type": "uniform"}})
+        layout.append({"binding": scene["binding"], "visibility": stage, "buffer": {"type": "read-only-storage"}})
         entries.append({"binding": scene["binding"], "resource": {"buffer": buf}})
         keep.append(buf)
     for t in interface["textures"]:

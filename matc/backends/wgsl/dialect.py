@@ -11,8 +11,8 @@ What WGSL leaves open and how the text pins it (matc-compile(1), WGSL):
   false under fast-math: ``matc_isnan`` and ``matc_isinf`` look at the bits;
 * the choice ``c ? a : b`` is ``select(b, a, c)``: both sides are pure
   values, so evaluating both changes nothing;
-* scene uniforms are the members of one uniform struct (``matc_scene``),
-  read as ``matc_scene.<name>``; bitmaps are ``texture_2d<f32>`` read by
+* scene uniforms are the members of one struct in a read-only storage
+  buffer (``matc_scene``), read as ``matc_scene.<name>``; bitmaps are ``texture_2d<f32>`` read by
   ``textureLoad`` (texels are fetched, never filtered).
 """
 from __future__ import annotations
@@ -71,8 +71,9 @@ class Wgsl(Glsl):
         rewrites to what it leaves unmarked (Mesa: a*b + a*c into a*(b + c),
         (x + 0.5) + 0.25 into x + 0.75, x - x into 0, x * 0 into 0).  The
         result of a product, and of an operation on a literal, goes through
-        ``matc_exact``, which XORs its bits with a uniform zero that no compiler
-        can see through, so no rewrite spans two operations; so do a zero
+        ``matc_exact``, which adds to its bits a zero read from a storage
+        buffer, which no compiler can see through (lavapipe inlines uniform
+        buffers' values into its shaders, and then would), so no rewrite spans two operations; so do a zero
         operand and the second of two equal ones, so that none sees x - x or
         x * 0 either."""
         literal = a.value is not None or b.value is not None

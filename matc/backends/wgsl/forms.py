@@ -1,8 +1,9 @@
 """WGSL's shader forms: the GLSL back-end's four (``functions``, ``fragment``,
 ``compute``, ``points``; matc.backends.glsl.forms) printed from the same
 recording by the WGSL dialect, with WebGPU's resource model: the scene's
-uniforms are the members of one uniform struct, ``MatcScene`` at group 0
-binding 0 (its byte layout in the interface), bitmaps are ``texture_2d<f32>``
+uniforms are the members of one struct, ``MatcScene``, in a read-only
+storage buffer at group 0 binding 0 (its byte layout in the interface, as
+WGSL lays out uniform buffers), bitmaps are ``texture_2d<f32>``
 at the bindings after it, and a complete shader's own resources are in group
 1.  See matc-compile(1), WGSL."""
 from __future__ import annotations
@@ -29,7 +30,7 @@ _UNIFORM_TYPES = {"int": ("i32", 4, 4), "uint": ("u32", 4, 4), "vec3": ("vec3<f3
 
 #: the scene struct's first member, always there: matc_exact's opaque zero (the dialect's arithmetic)
 EXACT_ZERO = {"name": "matc_exact_zero", "type": "uint", "array": None, "value": 0,
-              "meaning": "always 0: matc_exact XORs results with it so that no compiler rewrites across them"}
+              "meaning": "always 0: matc_exact adds it to results' bits so that no compiler rewrites across them"}
 
 
 class WgslResult(NamedTuple):
@@ -100,9 +101,11 @@ def _resources(needs: Needs) -> tuple[str, dict, list]:
             entry.update(member=scene_member(u["name"]), meaning=u["meaning"], value=u["value"])
         parts.append(_struct("MatcScene", [(e["member"], e["wgsl_type"], comment_text(e["meaning"][:90]))
                                            for e in layout]))
-        parts.append(f"@group({SCENE_GROUP}) @binding(0) var<uniform> {SCENE}: MatcScene;\n")
+        # A read-only storage buffer, not a uniform one: lavapipe inlines the values of
+        # uniform buffers into the shader it compiles, and then sees through matc_exact.
+        parts.append(f"@group({SCENE_GROUP}) @binding(0) var<storage, read> {SCENE}: MatcScene;\n")
         scene = {"group": SCENE_GROUP, "binding": 0, "struct": "MatcScene", "variable": SCENE, "size": size,
-                 "members": layout}
+                 "address_space": "storage, read", "members": layout}
         binding = 1
     tex = []
     for k, u in enumerate(textures):

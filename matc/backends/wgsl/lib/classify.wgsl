@@ -22,12 +22,14 @@ fn matc_finite3(p: vec3<f32>) -> bool
              || matc_isinf(p.z));
 }
 
-// The value of x, through a XOR with matc_scene.exact_zero (0, set by the
-// engine): no compiler can rewrite an operation across it, as WGSL's
-// missing 'precise' lets Vulkan drivers do (see matc-compile(1), WGSL).
+// The value of x, its bits plus matc_scene.exact_zero (0, set by the engine,
+// in a storage buffer, whose values no driver inlines): no compiler can
+// rewrite an operation across it, as WGSL's missing 'precise' lets Vulkan
+// drivers do (see matc-compile(1), WGSL).  An addition, not a XOR: two XORs
+// around 1.0 * v cancelled, and 1 - (1 - x) became x.
 fn matc_exact(x: f32) -> f32
 {
-    return bitcast<f32>(bitcast<u32>(x) ^ matc_scene.exact_zero);
+    return bitcast<f32>(bitcast<u32>(x) + matc_scene.exact_zero);
 }
 
 fn matc_exact3(v: vec3<f32>) -> vec3<f32>
