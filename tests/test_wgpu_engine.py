@@ -270,3 +270,22 @@ def test_gl_still_bakes_after_wgpu_in_the_same_process():
     want = bake_array(m, s)
     for engine in ("gl", "wgpu", "gl"):
         assert np.array_equal(bits(bake_array(m, dataclasses.replace(s, engine=engine))), bits(want)), engine
+
+
+def test_the_pins_hold_where_two_of_them_meet():
+    """bench/fuzz_wgsl.py's find: two XORs with the zero around 1.0 * v
+    cancelled, Mesa turned 1 - (1 - x) into x, and a transparency at this
+    point gave the sky's ground colour instead of 2.35e21."""
+    require_wgpu()
+    from matc.engines.wgpu_compute import evaluate_wgpu
+    from matc.ir.context import Environment
+    from matc.ir.fragments import Material, Output, Transparency
+    m = Material("m", {1: Transparency(normal_falloff=0.0, refraction_index=0.0), 0: Output("color", None, 1)})
+    f = np.float32
+    pts = {"u": np.array([f(1e-45)]), "v": np.array([f(1e30)]), "position": (f(1e30), f(1e-45), f(0.0)),
+           "normal": (f(-1e-45), f(1.1754944e-38), f(1e30)), "eye": (f(1.1754944e-38), f(1e30), f(-1e-45)),
+           "view": (f(0.0), f(0.0), f(1.0))}
+    ctx = BakeContext(environment=Environment("sky"))
+    ref = evaluate(m, "color", "back", points=pts, context=ctx, dtype=np.float32)
+    got = evaluate_wgpu(m, "color", "back", points=pts, context=ctx)
+    assert ref[0, 0] > 1e21 and np.array_equal(bits(got), bits(ref))
