@@ -20,7 +20,7 @@ attributes: ``start(material, settings, context)`` returns the function of
 optional ``close()``; ``band_points``, the band size it prefers;
 ``unusable(settings)``, why it cannot bake ``settings`` here (None: it can);
 ``auto_skip(settings)``, why auto should not take it though it can (wgpu on a
-CPU adapter, slower than numpy).
+CPU adapter, no faster than numpy).
 "numpy" is :func:`numpy_engine`, the reference.  A plug-in registers itself
 from its own module ``matc.engines.plugins.<name>`` (see matc.engines.registry), which
 :func:`get_engine` imports on demand (so ``--engine gl`` loads

@@ -386,9 +386,10 @@ def wgpu_bake_engine(material, settings, context, rows):
 
 
 def _auto_skip(settings) -> Optional[str]:
-    """A CPU adapter (lavapipe) bakes slower than numpy here (bench/bench_wgpu.py): auto takes numpy."""
+    """A CPU adapter (lavapipe) gains nothing on numpy's band workers and costs
+    a fresh process 1.2 s to open (matc.engines.registry.AUTO_ORDER): auto takes numpy."""
     if adapter_type() == "CPU":
-        return f"a CPU adapter ({adapter_description()}) bakes slower than numpy"
+        return f"a CPU adapter ({adapter_description()}) is no faster than numpy"
     return None
 
 
