@@ -128,7 +128,7 @@ def compile(sources, *, target: str = "bytes", optimise: bool = True, emit_ir: b
             hlsl_model: str = "5.0") -> Compiled:
     """Read, check and optimise ``sources`` (``optimise=False``: -O0, check only)
     and emit ``target``: "bytes" (Verse protocol), "json", or a shader: "glsl",
-    "glsl-vulkan", "spirv", "hlsl", "msl" (matc.backends.shaders; ``stage``:
+    "glsl-vulkan", "spirv", "hlsl", "msl", "wgsl" (matc.backends.shaders; ``stage``:
     function, fragment or compute).  The
     diagnostics include lint's warnings; ``warnings_as_errors`` (-W error) makes
     them errors, so that nothing is emitted while there are any.
@@ -162,18 +162,19 @@ def compile(sources, *, target: str = "bytes", optimise: bool = True, emit_ir: b
     return got
 
 
+def _shader_context(scene):
+    """The context a shader's uniforms and bake plane come from: the scene's
+    lights, environment, layers and choices (None: the default)."""
+    if isinstance(scene, str):
+        from matc.readers.scene import load_scene
+        return load_scene(scene).context()
+    return scene.context() if scene is not None else None      # a matc.readers.scene.Scene
+
+
 def _shader(program, target, options, scene, interface):
     from matc.backends.glsl import interface_json
     from matc.backends.shaders import emit_shader
-    # the scene's lights, environment, layers and choices become the uniforms'
-    # initial values and the compute form's bake plane
-    context = None
-    if isinstance(scene, str):
-        from matc.readers.scene import load_scene
-        context = load_scene(scene).context()
-    elif scene is not None:         # a matc.readers.scene.Scene
-        context = scene.context()
-    res = emit_shader(program, target, context=context, source_name=program.source, **options)
+    res = emit_shader(program, target, context=_shader_context(scene), source_name=program.source, **options)
     return res.output, interface_json(res) if interface else None
 
 

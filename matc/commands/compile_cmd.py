@@ -10,7 +10,7 @@ from matc.commands.options import INPUT_KINDS, approx_error_option, Renamed, Ren
 
 TARGETS = ["bytes", "json"]
 #: the shader targets (matc.backends.shaders.TARGETS; named here so that --help needs no import of it)
-SHADER_TARGETS = ["glsl", "glsl-vulkan", "spirv", "hlsl", "msl"]
+SHADER_TARGETS = ["glsl", "glsl-vulkan", "spirv", "hlsl", "msl", "wgsl"]
 #: the targets whose output is binary (refused on a terminal without -o)
 BINARY_TARGETS = ("bytes", "spirv")
 
@@ -44,7 +44,7 @@ def _targets():
               help="glsl: the #version the code targets (core profile).")
 @click.option("--glsl-form", type=click.Choice(["functions", "function", "fragment", "compute", "points"]),
               default="functions", show_default=True,
-              help="glsl: functions to paste into a shader, one function of plain arguments (as --stage "
+              help="glsl, wgsl: functions to paste into a shader, one function of plain arguments (as --stage "
                    "function), or a complete fragment shader, compute shader baking an image, or compute "
                    "shader over a buffer of points (see matc-glsl(7)).")
 @click.option("--stage", type=click.Choice(["function", "fragment", "compute"]),
@@ -53,11 +53,11 @@ def _targets():
 @click.option("--hlsl-model", type=click.Choice(["5.0", "6.0"]), default="5.0", show_default=True,
               help="hlsl: the shader model the code targets.")
 @click.option("--glsl-label", "glsl_output", default="color", show_default=True,
-              help="glsl: the output label a complete shader computes.")
+              help="glsl, wgsl: the output label a complete shader computes.")
 @click.option("--glsl-side", type=click.Choice(["front", "back"]), default="front", show_default=True,
-              help="glsl: the side a compute shader bakes.")
+              help="glsl, wgsl: the side a compute shader bakes.")
 @click.option("--interface-out", type=click.Path(dir_okay=False),
-              help="glsl: also write the interface (surface members, uniforms, functions) as JSON here.")
+              help="glsl, wgsl: also write the interface (surface members, uniforms, functions) as JSON here.")
 @click.option("-m", "--material", "materials", multiple=True, help="Compile only this material (repeatable).")
 @click.option("--input-format", type=INPUT_KINDS, default="auto", show_default=True,
               help="How to read the inputs; auto goes by file extension and content.")

@@ -7,19 +7,17 @@ expressions (uniform initialisers), where that is not allowed,
 """
 from __future__ import annotations
 
-import functools
 import math
 import struct
 
 NAN = "uintBitsToFloat(0x7fc00000u)"
-_F32, _U32 = struct.Struct("<f"), struct.Struct("<I")
 
 
 def to_float32(x: float) -> float:
     """``x`` rounded to the nearest float32 (overflow to inf), as the float32
     evaluator and a GPU both hold it."""
     try:
-        return _F32.unpack(_F32.pack(x))[0]
+        return struct.unpack("<f", struct.pack("<f", x))[0]
     except OverflowError:
         return float("inf") if x > 0 else float("-inf")
 
@@ -27,53 +25,29 @@ def to_float32(x: float) -> float:
 def float32_bits(x: float) -> int:
     if x != x:
         return 0x7FC00000
-    try:
-        return _U32.unpack(_F32.pack(x))[0]
-    except OverflowError:       # past float32's range: rounds to an infinity
+    x = to_float32(x)
+    if x in (float("inf"), float("-inf")):
         return 0x7F800000 | (0x80000000 if x < 0 else 0)
+    return struct.unpack("<I", struct.pack("<f", x))[0]
 
 
-def _f32(bits: int):
-    from fractions import Fraction
-    return Fraction(struct.unpack("<f", struct.pack("<I", bits))[0])
+def _f32(bits: int) -> float:
+    return struct.unpack("<f", struct.pack("<I", bits))[0]
 
 
-def _nearest_float32_exact(d, f: float) -> bool:
-    """Whether the decimal ``d`` lies strictly inside the rounding interval of the
-    finite, non-zero float32 ``f``, so that every correct parser (strtof, or
-    strtod and then a cast) reads ``d`` as ``f``."""
-    from fractions import Fraction
+def _nearest_float32_exact(text: str, f: float) -> bool:
+    """Whether the decimal ``text`` lies strictly inside the rounding interval
+    of the finite, non-zero float32 ``f``, so that every correct parser
+    (strtof, or strtod and then a cast) reads it as ``f``.  In float64, which
+    is exact here: the interval's ends (midpoints of float32 neighbours) are
+    float64 values, and strtod is monotonic, so float(text) strictly between
+    them puts the decimal, and its float64, strictly between them (the
+    Fractions this replaced cost most of a shader's generation time)."""
     bits = float32_bits(abs(f))
-    mag, d = Fraction(abs(f)), abs(d)
+    mag = abs(f)
     below = _f32(bits - 1)
     above = _f32(bits + 1) if bits < 0x7F7FFFFF else mag + (mag - below)   # FLT_MAX: same spacing
-    return (below + mag) / 2 < d < (above + mag) / 2 and (d > 0) == (f != 0)
-
-
-def _fraction(text: str):
-    from fractions import Fraction
-    return Fraction(text)
-
-
-def _float32_of_bits(bits: int) -> float:
-    return _F32.unpack(_U32.pack(bits))[0]
-
-
-def _reads_back(s: str, f: float) -> bool:
-    """_nearest_float32_exact(s, f), in floats where that is the same answer:
-    a decimal whose double rounds to ``f`` lies strictly inside ``f``'s
-    rounding interval unless that double is one of its midpoints (exact in
-    float64, and rounding is monotonic), which only the exact test settles."""
-    d = float(s)
-    if to_float32(d) != f:
-        return False
-    bits = float32_bits(abs(f))
-    mag, a = abs(f), abs(d)
-    below = _float32_of_bits(bits - 1)
-    above = _float32_of_bits(bits + 1) if bits < 0x7F7FFFFF else mag + (mag - below)
-    if a != (below + mag) / 2 and a != (above + mag) / 2:
-        return True
-    return _nearest_float32_exact(_fraction(s), f)
+    return (below + mag) / 2 < abs(float(text)) < (above + mag) / 2
 
 
 def float_literal(x: float) -> str:
@@ -81,13 +55,21 @@ def float_literal(x: float) -> str:
     shortest decimal that every correctly rounding parser reads back as the
     same float32; NaN, +-inf, -0.0 and subnormals (which have no literal, or
     which drivers flush) are written as their bit pattern."""
-    return _literal_of_bits(float32_bits(x))
+    f = to_float32(x)
+    bits = float32_bits(f)
+    got = _LITERALS.get(bits)       # by bits: 0.0 and -0.0 are equal as keys
+    if got is None:
+        if len(_LITERALS) > 1 << 16:
+            _LITERALS.clear()
+        got = _LITERALS[bits] = _literal(f, bits)
+    return got
 
 
-@functools.lru_cache(maxsize=1 << 16)
-def _literal_of_bits(bits: int) -> str:
-    # by bit pattern: 0.0 and -0.0 are equal keys to a cache of floats
-    f = _float32_of_bits(bits)
+#: float32 bits -> literal: a ramp's positions are printed once per look-up
+_LITERALS: dict[int, str] = {}
+
+
+def _literal(f: float, bits: int) -> str:
     exp = (bits >> 23) & 0xFF
     if f != f or exp == 0xFF or exp == 0 and bits & 0x7FFFFF or bits == 0x80000000:
         return f"uintBitsToFloat(0x{bits:08x}u)"
@@ -95,7 +77,7 @@ def _literal_of_bits(bits: int) -> str:
         return "0.0"
     for p in range(1, 10):
         s = f"{f:.{p}g}"
-        if _reads_back(s, f):
+        if to_float32(float(s)) == f and _nearest_float32_exact(s, f):
             break
     else:  # pragma: no cover - 9 significant digits always round-trip a float32
         s = f"{f:.9g}"

@@ -1,5 +1,6 @@
-"""Shaders every engine runs, from the one GLSL printer: ``glsl`` (OpenGL),
-``glsl-vulkan`` (GLSL 4.50 for Vulkan: module glsl.vulkan), ``spirv`` (that
+"""Shaders every engine runs, from the one recording of each fragment's
+meaning: ``glsl`` (OpenGL), ``wgsl`` (WebGPU: the recording's second
+printer, matc.backends.wgsl), ``glsl-vulkan`` (GLSL 4.50 for Vulkan: module glsl.vulkan), ``spirv`` (that
 compiled by glslang and validated by spirv-val), ``hlsl`` and ``msl`` (the
 SPIR-V through SPIRV-Cross).  ``--stage`` picks the form for every target:
 ``function`` (one function of plain arguments to paste), ``fragment`` or
@@ -16,7 +17,7 @@ from matc.diagnostics import MatcError, diag
 TARGETS = tuple(NEEDED)
 STAGES = ("function", "fragment", "compute")
 #: the form a target makes when neither --stage nor --glsl-form says (None: --glsl-form's default)
-_DEFAULT_FORM = {"glsl": None, "glsl-vulkan": None, "spirv": "fragment", "hlsl": "function", "msl": "function"}
+_DEFAULT_FORM = {"glsl": None, "wgsl": None, "glsl-vulkan": None, "spirv": "fragment", "hlsl": "function", "msl": "function"}
 
 
 class Shader(NamedTuple):
@@ -44,6 +45,9 @@ def resolve_form(target: str, stage: Optional[str], glsl_form: str = "functions"
     if target == "spirv" and form in ("functions", "function"):
         raise _usage("a SPIR-V module needs an entry point: use --stage fragment or --stage compute "
                      "(--target glsl-vulkan --stage function gives the function to paste)")
+    if target == "wgsl" and form == "function":
+        raise _usage("--target wgsl has no one-function form yet: --glsl-form functions prints each "
+                     "output side as a WGSL function to paste")
     if target in ("hlsl", "msl") and form == "functions":
         raise _usage(f"--target {target} makes one function (--stage function) or a complete shader; "
                      f"--glsl-form functions is GLSL's")
@@ -59,6 +63,11 @@ def emit_shader(program, target: str, *, stage: Optional[str] = None, glsl_form:
     if hlsl_model not in cross.HLSL_MODELS:
         raise _usage(f"HLSL shader model {hlsl_model} is not one of {', '.join(cross.HLSL_MODELS)}")
     check_tools(target)
+    if target == "wgsl":
+        from matc.backends.wgsl import emit_wgsl
+        glsl.pop("version", None)           # WGSL has one
+        res = emit_wgsl(program, form=form, **glsl)
+        return Shader(res.source.encode("utf-8", "backslashreplace"), res.interface)
     dialect = "opengl" if target == "glsl" else "vulkan"
     res = emit_glsl(program, form=form, dialect=dialect, **glsl)
     if target in ("glsl", "glsl-vulkan"):

@@ -16,7 +16,7 @@ PACKAGES = {"glslangValidator": "glslang-tools", "spirv-val": "spirv-tools", "sp
 #: what each target runs
 NEEDED = {"glsl": (), "glsl-vulkan": (), "spirv": ("glslangValidator", "spirv-val"),
           "hlsl": ("glslangValidator", "spirv-val", "spirv-cross"),
-          "msl": ("glslangValidator", "spirv-val", "spirv-cross")}
+          "msl": ("glslangValidator", "spirv-val", "spirv-cross"), "wgsl": ()}
 #: a shader the tools take longer than this on is refused, not waited for
 TIMEOUT_S = 300
 
