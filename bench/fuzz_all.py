@@ -1114,6 +1114,9 @@ def fuzz(readers=READERS, count: int = 600, seed: int = 1, budget: float | None 
         d = Path(scratch) / f"{r}-{s0}"
         d.mkdir()
         run_reader(r, seed, n, share, timeout, str(d), memory_gib, failures, part, minimise, s0)
+        # A line a chunk, as it ends: a long run stopped early still says what it covered.
+        print(f"chunk {r} {s0}-{s0 + n - 1}: {part.cases[r]} cases, {len(part.failures)} failures, "
+              f"{part.seconds[r]:.0f} s", file=sys.stderr, flush=True)
         return part
 
     tally = Tally()
