@@ -14,9 +14,12 @@ every run must keep (README "Exit status"; issue 8):
   input, is a hang (matc's work is linear in its input, but a 1.4 MB file of
   55,000 bindings takes import ~60 s to parse, lower, lint, decompile, format
   and re-check: that is slow, not hung).  CPU time, because on a machine
-  shared with other work wall time says little about matc; a case blocked
-  without using the CPU is a hang once WALL_FACTOR times the bound has passed
-  on the clock (where psutil is missing, the clock alone decides);
+  shared with other work wall time says little about matc (at a load average
+  of 20 on 2 cores a case gets a tenth of a core).  A case blocked without
+  using the CPU (a FIFO, a lock) is a hang once it is past its bound on the
+  clock and its CPU time has not moved for STALL_SECONDS; past WALL_FACTOR
+  times the bound on the clock, any case is (where psutil is missing, the
+  clock alone decides, at the bound);
 - no file touched in the scratch directory but the requested outputs.
 
     python bench/fuzz_all.py --count 100000 --seed 1 --jobs 2
@@ -64,7 +67,8 @@ import fuzz_project as fp  # noqa: E402
 READERS = ("bytes", "json", "vml", "mat", "scene", "cli", "config", "cache", "builtin", "fix")
 SECRET = "MATC_FUZZ_SECRET_7c1e9f"
 SECONDS_PER_MIB = 60.0     # CPU time allowed per MiB of input on top of --timeout
-WALL_FACTOR = 4.0          # wall time, in bounds, after which a case that uses no CPU is hung
+STALL_SECONDS = 15.0       # a case past its bound whose CPU time stands still this long is blocked
+WALL_FACTOR = 20.0         # wall time, in bounds, after which any case is hung
 
 # --------------------------------------------------------------------------- seeds
 
@@ -1019,6 +1023,7 @@ def _late(conn, pid: int, clock, allowance: float):
     ``clock``: (monotonic, CPU seconds)); None when one came, else why the case
     is hung: past ``allowance`` CPU seconds, or past WALL_FACTOR x that on the clock."""
     started, cpu0 = clock
+    moved = (0.0, 0.0)          # (wall, CPU seconds) when the CPU time last moved
     while True:
         wall = time.monotonic() - started
         cpu = _cpu_seconds(pid)
@@ -1026,9 +1031,14 @@ def _late(conn, pid: int, clock, allowance: float):
         if used > allowance:
             return f"no answer after {used:.1f} CPU s (bound {allowance:.1f} s)" if cpu is not None \
                 else f"no answer in {wall:.1f} s (bound {allowance:.1f} s)"
+        if used > moved[1] + 0.01:
+            moved = (wall, used)
+        if wall > allowance and wall - moved[0] > STALL_SECONDS:
+            return f"blocked: no answer in {wall:.1f} s on the clock, CPU time still at {used:.1f} s " \
+                   f"for {wall - moved[0]:.1f} s (bound {allowance:.1f} s)"
         if wall > WALL_FACTOR * allowance:
             return f"no answer in {wall:.1f} s on the clock, {used:.1f} CPU s (bound {allowance:.1f} s)"
-        if conn.poll(max(0.5, min(allowance - used, WALL_FACTOR * allowance - wall))):
+        if conn.poll(max(0.5, min(allowance - used, 1.0 if wall > allowance else allowance - wall))):
             return None
 
 

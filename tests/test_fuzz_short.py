@@ -65,14 +65,14 @@ def _child(code: str):
     return subprocess.Popen([sys.executable, "-c", code])
 
 
-@pytest.mark.parametrize("code, says, wall_factor", [
-    ("while True: pass", "CPU s (bound", 1000.0),                # busy: its CPU time passes the bound
-    ("import time; time.sleep(60)", "on the clock", 4.0),       # blocked: the clock, at WALL_FACTOR x
+@pytest.mark.parametrize("code, says, stall", [
+    ("while True: pass", "CPU s (bound", 1000.0),        # busy: its CPU time passes the bound
+    ("import time; time.sleep(60)", "blocked", 0.5),    # blocked: past the bound, its CPU time stands still
 ])
-def test_a_case_is_hung_by_cpu_time_or_by_the_clock_when_blocked(code, says, wall_factor, monkeypatch):
+def test_a_case_is_hung_by_cpu_time_or_by_the_clock_when_blocked(code, says, stall, monkeypatch):
     import multiprocessing
     import time
-    monkeypatch.setattr(fuzz_all, "WALL_FACTOR", wall_factor)
+    monkeypatch.setattr(fuzz_all, "STALL_SECONDS", stall)
     if fuzz_all._cpu_seconds(__import__("os").getpid()) is None:
         pytest.skip("psutil is not installed: the clock alone decides")
     mine, _theirs = multiprocessing.Pipe()
