@@ -664,7 +664,39 @@ def gen_cli_case(rng: random.Random, index: int) -> Case:
         outputs += list(inputs)
     stdin = rs.GOOD_MAT.encode() if rng.random() < 0.5 else mutate_bytes(rng, rs.GOOD_MAT.encode())
     text_stdout = not ("bytes" in argv or ("-t" not in argv and cmd == "compile")) and cmd != "fmt"
-    return Case("cli", index, argv, {}, stdin, tuple(o for o in outputs if o not in ("-", "")), text_stdout, None)
+    return Case("cli", index, argv, {}, stdin, tuple(o for o in outputs if o not in ("-", "")), text_stdout, None,
+                allowance=work_allowance(argv))
+
+
+#: The default --size of the commands that evaluate a material over pixels.
+DEFAULT_PIXELS = {"bake": 1024 * 1024, "preview": 256 * 256}
+SECONDS_PER_SAMPLE = 0.5e-6     # CPU time a pixel sample may take (a constant bakes at ~5 million a CPU second)
+MAX_WORK_ALLOWANCE = 300.0
+
+
+def work_allowance(argv: list) -> float:
+    """CPU seconds on top of the bound for the work a command line asks for:
+    pixels x samples of a bake or preview (``bake --samples 64`` at the
+    default 1024x1024 is 67 million samples: slow, not hung).  0 for what
+    is refused before any work (sizes and counts past matc's limits)."""
+    if not argv or argv[0] not in DEFAULT_PIXELS:
+        return 0.0
+    values = {}
+    for i, a in enumerate(argv):
+        name, eq, v = a.partition("=")
+        if name in ("--size", "--samples"):
+            values[name] = v if eq else (argv[i + 1] if i + 1 < len(argv) else "")
+    try:
+        w, _, h = values.get("--size", "").lower().partition("x")
+        pixels = int(w) * int(h or w) if w else DEFAULT_PIXELS[argv[0]]
+        samples = values.get("--samples", "auto")
+        samples = 1 if samples == "auto" else int(samples)
+    except ValueError:
+        return 0.0
+    from matc.limits import MAX_SAMPLES
+    if not (0 < pixels <= 1 << 28 and 0 < samples <= MAX_SAMPLES):
+        return 0.0
+    return min(MAX_WORK_ALLOWANCE, pixels * samples * SECONDS_PER_SAMPLE)
 
 
 GENERATORS = {"bytes": gen_bytes, "json": gen_json, "vml": gen_vml, "mat": gen_mat}

@@ -92,3 +92,15 @@ def test_a_case_that_answers_is_not_hung():
     mine, theirs = multiprocessing.Pipe()
     theirs.send(("done",))
     assert fuzz_all._late(mine, __import__("os").getpid(), (time.monotonic(), 0.0), 5.0) is None
+
+
+@pytest.mark.parametrize("argv, seconds", [
+    (["bake", "-", "--samples", "64", "-o", "o.png"], 1024 * 1024 * 64 * 0.5e-6),    # the default size, 64 samples
+    (["bake", "m.mat", "--size=3x2", "--samples", "4"], 24 * 0.5e-6),
+    (["preview", "m.mat", "--samples", "1024"], 256 * 256 * 1024 * 0.5e-6),
+    (["bake", "m.mat", "--samples", "1000000000000"], 0.0),      # refused before any work
+    (["bake", "m.mat", "--size", "x"], 0.0),
+    (["lint", "m.mat"], 0.0),
+])
+def test_the_bound_grows_with_the_samples_a_command_asks_for(argv, seconds):
+    assert fuzz_all.work_allowance(argv) == pytest.approx(seconds)
