@@ -687,8 +687,9 @@ def work_allowance(argv: list) -> float:
         if name in ("--size", "--samples"):
             values[name] = v if eq else (argv[i + 1] if i + 1 < len(argv) else "")
     try:
-        w, _, h = values.get("--size", "").lower().partition("x")
-        pixels = int(w) * int(h or w) if w else DEFAULT_PIXELS[argv[0]]
+        size = values.get("--size")
+        w, _, h = (size or "").lower().partition("x")
+        pixels = DEFAULT_PIXELS[argv[0]] if size is None else int(w) * int(h or w)
         samples = values.get("--samples", "auto")
         samples = 1 if samples == "auto" else int(samples)
     except ValueError:
