@@ -14,9 +14,12 @@ every run must keep (README "Exit status"; issue 8):
   input, is a hang (matc's work is linear in its input, but a 1.4 MB file of
   55,000 bindings takes import ~60 s to parse, lower, lint, decompile, format
   and re-check: that is slow, not hung).  CPU time, because on a machine
-  shared with other work wall time says little about matc; a case blocked
-  without using the CPU is a hang once WALL_FACTOR times the bound has passed
-  on the clock (where psutil is missing, the clock alone decides);
+  shared with other work wall time says little about matc (at a load average
+  of 20 on 2 cores a case gets a tenth of a core).  A case blocked without
+  using the CPU (a FIFO, a lock) is a hang once it is past its bound on the
+  clock and its CPU time has not moved for STALL_SECONDS; past WALL_FACTOR
+  times the bound on the clock, any case is (where psutil is missing, the
+  clock alone decides, at the bound);
 - no file touched in the scratch directory but the requested outputs.
 
     python bench/fuzz_all.py --count 100000 --seed 1 --jobs 2
@@ -64,7 +67,8 @@ import fuzz_project as fp  # noqa: E402
 READERS = ("bytes", "json", "vml", "mat", "scene", "cli", "config", "cache", "builtin", "fix")
 SECRET = "MATC_FUZZ_SECRET_7c1e9f"
 SECONDS_PER_MIB = 60.0     # CPU time allowed per MiB of input on top of --timeout
-WALL_FACTOR = 4.0          # wall time, in bounds, after which a case that uses no CPU is hung
+STALL_SECONDS = 15.0       # a case past its bound whose CPU time stands still this long is blocked
+WALL_FACTOR = 20.0         # wall time, in bounds, after which any case is hung
 
 # --------------------------------------------------------------------------- seeds
 
@@ -660,7 +664,40 @@ def gen_cli_case(rng: random.Random, index: int) -> Case:
         outputs += list(inputs)
     stdin = rs.GOOD_MAT.encode() if rng.random() < 0.5 else mutate_bytes(rng, rs.GOOD_MAT.encode())
     text_stdout = not ("bytes" in argv or ("-t" not in argv and cmd == "compile")) and cmd != "fmt"
-    return Case("cli", index, argv, {}, stdin, tuple(o for o in outputs if o not in ("-", "")), text_stdout, None)
+    return Case("cli", index, argv, {}, stdin, tuple(o for o in outputs if o not in ("-", "")), text_stdout, None,
+                allowance=work_allowance(argv))
+
+
+#: The default --size of the commands that evaluate a material over pixels.
+DEFAULT_PIXELS = {"bake": 1024 * 1024, "preview": 256 * 256}
+SECONDS_PER_SAMPLE = 0.5e-6     # CPU time a pixel sample may take (a constant bakes at ~5 million a CPU second)
+MAX_WORK_ALLOWANCE = 300.0
+
+
+def work_allowance(argv: list) -> float:
+    """CPU seconds on top of the bound for the work a command line asks for:
+    pixels x samples of a bake or preview (``bake --samples 64`` at the
+    default 1024x1024 is 67 million samples: slow, not hung).  0 for what
+    is refused before any work (sizes and counts past matc's limits)."""
+    if not argv or argv[0] not in DEFAULT_PIXELS:
+        return 0.0
+    values = {}
+    for i, a in enumerate(argv):
+        name, eq, v = a.partition("=")
+        if name in ("--size", "--samples"):
+            values[name] = v if eq else (argv[i + 1] if i + 1 < len(argv) else "")
+    try:
+        size = values.get("--size")
+        w, _, h = (size or "").lower().partition("x")
+        pixels = DEFAULT_PIXELS[argv[0]] if size is None else int(w) * int(h or w)
+        samples = values.get("--samples", "auto")
+        samples = 1 if samples == "auto" else int(samples)
+    except ValueError:
+        return 0.0
+    from matc.limits import MAX_SAMPLES
+    if not (0 < pixels <= 1 << 28 and 0 < samples <= MAX_SAMPLES):
+        return 0.0
+    return min(MAX_WORK_ALLOWANCE, pixels * samples * SECONDS_PER_SAMPLE)
 
 
 GENERATORS = {"bytes": gen_bytes, "json": gen_json, "vml": gen_vml, "mat": gen_mat}
@@ -1019,6 +1056,7 @@ def _late(conn, pid: int, clock, allowance: float):
     ``clock``: (monotonic, CPU seconds)); None when one came, else why the case
     is hung: past ``allowance`` CPU seconds, or past WALL_FACTOR x that on the clock."""
     started, cpu0 = clock
+    moved = (0.0, 0.0)          # (wall, CPU seconds) when the CPU time last moved
     while True:
         wall = time.monotonic() - started
         cpu = _cpu_seconds(pid)
@@ -1026,9 +1064,14 @@ def _late(conn, pid: int, clock, allowance: float):
         if used > allowance:
             return f"no answer after {used:.1f} CPU s (bound {allowance:.1f} s)" if cpu is not None \
                 else f"no answer in {wall:.1f} s (bound {allowance:.1f} s)"
+        if used > moved[1] + 0.01:
+            moved = (wall, used)
+        if wall > allowance and wall - moved[0] > STALL_SECONDS:
+            return f"blocked: no answer in {wall:.1f} s on the clock, CPU time still at {used:.1f} s " \
+                   f"for {wall - moved[0]:.1f} s (bound {allowance:.1f} s)"
         if wall > WALL_FACTOR * allowance:
             return f"no answer in {wall:.1f} s on the clock, {used:.1f} CPU s (bound {allowance:.1f} s)"
-        if conn.poll(max(0.5, min(allowance - used, WALL_FACTOR * allowance - wall))):
+        if conn.poll(max(0.5, min(allowance - used, 1.0 if wall > allowance else allowance - wall))):
             return None
 
 
@@ -1114,6 +1157,9 @@ def fuzz(readers=READERS, count: int = 600, seed: int = 1, budget: float | None 
         d = Path(scratch) / f"{r}-{s0}"
         d.mkdir()
         run_reader(r, seed, n, share, timeout, str(d), memory_gib, failures, part, minimise, s0)
+        # A line a chunk, as it ends: a long run stopped early still says what it covered.
+        print(f"chunk {r} {s0}-{s0 + n - 1}: {part.cases[r]} cases, {len(part.failures)} failures, "
+              f"{part.seconds[r]:.0f} s", file=sys.stderr, flush=True)
         return part
 
     tally = Tally()

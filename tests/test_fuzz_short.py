@@ -65,14 +65,14 @@ def _child(code: str):
     return subprocess.Popen([sys.executable, "-c", code])
 
 
-@pytest.mark.parametrize("code, says, wall_factor", [
-    ("while True: pass", "CPU s (bound", 1000.0),                # busy: its CPU time passes the bound
-    ("import time; time.sleep(60)", "on the clock", 4.0),       # blocked: the clock, at WALL_FACTOR x
+@pytest.mark.parametrize("code, says, stall", [
+    ("while True: pass", "CPU s (bound", 1000.0),        # busy: its CPU time passes the bound
+    ("import time; time.sleep(60)", "blocked", 0.5),    # blocked: past the bound, its CPU time stands still
 ])
-def test_a_case_is_hung_by_cpu_time_or_by_the_clock_when_blocked(code, says, wall_factor, monkeypatch):
+def test_a_case_is_hung_by_cpu_time_or_by_the_clock_when_blocked(code, says, stall, monkeypatch):
     import multiprocessing
     import time
-    monkeypatch.setattr(fuzz_all, "WALL_FACTOR", wall_factor)
+    monkeypatch.setattr(fuzz_all, "STALL_SECONDS", stall)
     if fuzz_all._cpu_seconds(__import__("os").getpid()) is None:
         pytest.skip("psutil is not installed: the clock alone decides")
     mine, _theirs = multiprocessing.Pipe()
@@ -92,3 +92,15 @@ def test_a_case_that_answers_is_not_hung():
     mine, theirs = multiprocessing.Pipe()
     theirs.send(("done",))
     assert fuzz_all._late(mine, __import__("os").getpid(), (time.monotonic(), 0.0), 5.0) is None
+
+
+@pytest.mark.parametrize("argv, seconds", [
+    (["bake", "-", "--samples", "64", "-o", "o.png"], 1024 * 1024 * 64 * 0.5e-6),    # the default size, 64 samples
+    (["bake", "m.mat", "--size=3x2", "--samples", "4"], 24 * 0.5e-6),
+    (["preview", "m.mat", "--samples", "1024"], 256 * 256 * 1024 * 0.5e-6),
+    (["bake", "m.mat", "--samples", "1000000000000"], 0.0),      # refused before any work
+    (["bake", "m.mat", "--size", "x"], 0.0),
+    (["lint", "m.mat"], 0.0),
+])
+def test_the_bound_grows_with_the_samples_a_command_asks_for(argv, seconds):
+    assert fuzz_all.work_allowance(argv) == pytest.approx(seconds)
