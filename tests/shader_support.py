@@ -97,6 +97,10 @@ def wgpu_device():
         import wgpu
     except ImportError:
         pytest.skip("wgpu is not installed (pip install 'matc[wgpu]')")
+    # The instance matc's wgpu engine makes (Vulkan, Metal, DX12; never wgpu's GL
+    # backend): wgpu has one per process, and whichever asks first sets its backends.
+    from matc.engines.wgpu_device import primary_backends_only
+    primary_backends_only()
     try:
         adapter = wgpu.gpu.request_adapter_sync(power_preference="high-performance")
         if adapter is None or "immediates" not in adapter.features:

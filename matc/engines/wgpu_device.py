@@ -58,7 +58,7 @@ def _open():
         raise WgpuUnavailable(f"wgpu is not installed ({INSTALL})") from None
     with quiet_stderr() as said:
         try:
-            _primary_backends_only()
+            primary_backends_only()
             adapter = wgpu.gpu.request_adapter_sync(power_preference="high-performance")
             device = None
             if adapter is not None:
@@ -76,15 +76,22 @@ def _open():
     return device, desc.replace(", ,", ","), str(info.get("adapter_type", ""))
 
 
-def _primary_backends_only() -> None:
+def primary_backends_only() -> None:
     """Vulkan, Metal and DX12, never wgpu's GL backend: that makes its own EGL
     context current on this thread, and the GL engine's moderngl context
     stops working under it ("cannot create texture")."""
+    global _BACKENDS_CHOSEN
+    if _BACKENDS_CHOSEN == os.getpid():
+        return                  # wgpu makes one instance a process; its extras are set once, before it
     try:
         from wgpu.backends.wgpu_native.extras import set_instance_extras
     except ImportError:         # another wgpu backend: nothing to choose
         return
     set_instance_extras(backends=["Primary"])
+    _BACKENDS_CHOSEN = os.getpid()
+
+
+_BACKENDS_CHOSEN = None     # the process that chose them (wgpu's instance is the process's)
 
 
 def wgpu_device():
