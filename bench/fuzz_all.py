@@ -668,6 +668,22 @@ def gen_cli_case(rng: random.Random, index: int) -> Case:
                 allowance=work_allowance(argv))
 
 
+#: Output a built-in lowered to ramps may add, per ramp point (GLSL, the largest
+#: writer: 195 bytes a point measured on builtin #8314, cos() at --approx-error 1e-6).
+BYTES_PER_RAMP_POINT = 256
+
+
+def ramp_allowance(case: Case) -> int:
+    """Bytes of output on top of the bound for the built-ins the case's files
+    call: each may lower to matc's most ramp points (a fitted curve's size
+    follows the error asked for, not the input's; past that budget it is
+    E120), so 211 bytes of source may rightly compile to 137 KB of GLSL."""
+    from matc.frontend.approximate import APPROXIMATED, MAX_POINTS_PER_CALL
+    calls = sum(len(re.findall(rb"\b" + f.encode() + rb"\s*\(", data))
+                for data in [*case.files.values(), case.stdin or b""] for f in APPROXIMATED)
+    return calls * MAX_POINTS_PER_CALL * BYTES_PER_RAMP_POINT
+
+
 #: The default --size of the commands that evaluate a material over pixels.
 DEFAULT_PIXELS = {"bake": 1024 * 1024, "preview": 256 * 256}
 SECONDS_PER_SAMPLE = 0.5e-6     # CPU time a pixel sample may take (a constant bakes at ~5 million a CPU second)
@@ -807,7 +823,7 @@ def execute(case: Case, case_dir: Path) -> list:
     # refused (a 16 MiB sparse file) is not 16 MiB of output.
     written = {o for o in case.outputs if before.get(o) != after.get(o)} - set(image_outputs)
     found = rs.problems(run, input_bytes, _output_bytes(case_dir, written),
-                        check_stdout_controls=case.text_stdout)
+                        check_stdout_controls=case.text_stdout, allowance_bytes=ramp_allowance(case))
     served = ("fixtures/fifo",) if case.reader == "cli" else ()      # its writer moves its times
     changed = [c for c in rs.touched(before, after, case.outputs + served) if not _bitmap_image(c, case)]
     # an output folder (a build writes where its manifest says, inside the

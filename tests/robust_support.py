@@ -198,11 +198,12 @@ def run_subprocess(argv, *, cwd=None, stdin=subprocess.DEVNULL, stdout=subproces
 
 
 def problems(run: Run, input_bytes: int = 0, extra_output: int = 0, check_stdout_controls: bool = True,
-             diagnostics_on_stdout: bool = False) -> list:
+             diagnostics_on_stdout: bool = False, allowance_bytes: int = 0) -> list:
     """Every promise ``run`` broke, as short labels with a detail:
     ``escaped``, ``status``, ``internal``, ``traceback``, ``memory``,
     ``unbounded`` (too much output, or a diagnostic line past MAX_LINE_BYTES),
-    ``control``.  Empty when the run kept them all."""
+    ``control``.  ``allowance_bytes``: output the input asks for beyond its
+    size (built-ins fitted to a tight error).  Empty when the run kept them all."""
     found = []
     if run.escaped:
         kind = run.escaped.split(":", 1)[0] if run.escaped.startswith(("hang", "crash")) else \
@@ -218,7 +219,7 @@ def problems(run: Run, input_bytes: int = 0, extra_output: int = 0, check_stdout
     if "Traceback (most recent call last)" in text:
         found.append(("traceback", _excerpt(text, "Traceback")))
     total = run.out_written + run.err_written + extra_output
-    if total > data_bound(input_bytes):
+    if total > data_bound(input_bytes) + allowance_bytes:
         found.append(("unbounded", f"{total} bytes of output for {input_bytes} bytes of input"))
     elif run.err_written + (run.out_written if diagnostics_on_stdout else 0) > output_bound(input_bytes):
         found.append(("unbounded", f"{total} bytes of diagnostics for {input_bytes} bytes of input"))

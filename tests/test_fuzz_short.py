@@ -104,3 +104,12 @@ def test_a_case_that_answers_is_not_hung():
 ])
 def test_the_bound_grows_with_the_samples_a_command_asks_for(argv, seconds):
     assert fuzz_all.work_allowance(argv) == pytest.approx(seconds)
+
+
+def test_each_built_in_a_case_calls_allows_its_most_ramp_points_of_output():
+    from matc.frontend.approximate import MAX_POINTS_PER_CALL
+    src = b"material m { b0 = cos(uv)  b1 = sqrt (b0) + pow(b0, 2)  out = cosine  output color(front: b1) }"
+    case = fuzz_all.Case("builtin", 0, ["compile", "m.mat"], {"m.mat": src})
+    assert fuzz_all.ramp_allowance(case) == 3 * MAX_POINTS_PER_CALL * fuzz_all.BYTES_PER_RAMP_POINT
+    # builtin #8314: cos(uv) at --approx-error 1e-6 is 137 KB of GLSL for 211 bytes of source
+    assert 137_139 <= fuzz_all.rs.data_bound(211) + fuzz_all.ramp_allowance(case) // 3
