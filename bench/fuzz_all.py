@@ -1074,6 +1074,8 @@ def _late(conn, pid: int, clock, allowance: float):
     started, cpu0 = clock
     moved = (0.0, 0.0)          # (wall, CPU seconds) when the CPU time last moved
     while True:
+        if conn.poll(0):        # an answer waiting is an answer, however late it is read
+            return None
         wall = time.monotonic() - started
         cpu = _cpu_seconds(pid)
         used = wall if cpu is None or cpu0 is None else cpu - cpu0

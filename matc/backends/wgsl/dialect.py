@@ -18,7 +18,7 @@ What WGSL leaves open and how the text pins it (matc-compile(1), WGSL):
 from __future__ import annotations
 
 from matc.backends.glsl.dialect import Glsl
-from matc.backends.glsl.literals import float32_bits, float_literal
+from matc.backends.wgsl.literals import wgsl_literal
 
 #: per kind of value: its WGSL type and its locals' prefix (not GLSL's i and f: i32 and f16 would be
 #: locals shadowing WGSL's types)
@@ -31,19 +31,6 @@ SCENE = "matc_scene"
 def scene_member(name: str) -> str:
     """The member of the scene struct holding the uniform ``name`` (its GLSL name)."""
     return name[len("matc_"):] if name.startswith("matc_") else name
-
-
-def wgsl_literal(f: float) -> str:
-    """float32 ``f`` as WGSL, exact: the GLSL literal where that is a decimal;
-    NaN and infinities through ``matc_f32`` (no constant may hold them); -0.0
-    and subnormals as ``bitcast<f32>`` of their bits."""
-    text = float_literal(f)
-    if not text.startswith("uintBitsToFloat"):
-        return text
-    bits = float32_bits(f)
-    if (bits >> 23) & 0xFF == 0xFF:
-        return f"matc_f32(0x{bits:08x}u)"
-    return f"bitcast<f32>(0x{bits:08x}u)"
 
 
 class Wgsl(Glsl):

@@ -7,7 +7,7 @@ from __future__ import annotations
 from importlib import resources
 
 from matc.backends.glsl.library import Helper, parse_helper
-from matc.backends.wgsl.dialect import wgsl_literal
+from matc.backends.wgsl.literals import wgsl_literal
 from matc.semantics import noise_tables as nt
 
 #: every helper, in emission order (each after those it needs)
