@@ -249,12 +249,7 @@ def _compute_main(members, functions, needs, context, side, vk: bool):
     context's layer sources, normal, eye and view are uniforms."""
     (sf, _), = functions
     sets = []
-    for layer in needs.layers:
-        src = context.layers.get(layer)
-        if src is None:
-            raise MatcError([diag("E700", f"the material reads geometry layer '{layer}', which the bake "
-                                          f"context lacks; give it a source in a scene file (--scene), "
-                                          f"e.g. \"layers\": {{\"{layer}\": \"u\"}}")])
+    for layer, src in layer_sources(needs, context):
         sets.append(f"    s.{layer_field(layer)} = {layer_expr(src, 'u', 'v', 's.position', 's.normal')};")
     normal, eye, view = bake_directions(context, side)
     lx, ly = LOCAL_SIZE
@@ -418,6 +413,21 @@ INTERFACE_SCHEMA = {
     "additionalProperties": False,
 }
 
-def interface_json(result: GlslResult) -> str:
+def layer_sources(needs, context) -> list:
+    """(layer, its source in ``context``) for each geometry layer a baking
+    shader reads; E700 for one the context lacks (every shading language's
+    compute form)."""
+    out = []
+    for layer in needs.layers:
+        src = context.layers.get(layer)
+        if src is None:
+            raise MatcError([diag("E700", f"the material reads geometry layer '{layer}', which the bake "
+                                          f"context lacks; give it a source in a scene file (--scene), "
+                                          f"e.g. \"layers\": {{\"{layer}\": \"u\"}}")])
+        out.append((layer, src))
+    return out
+
+
+def interface_json(result) -> str:
     from matc.display import json_safe
     return json_safe(json.dumps(result.interface, indent=2, sort_keys=False)) + "\n"

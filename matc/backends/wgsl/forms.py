@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import NamedTuple, Optional
 
 from matc.backends.glsl.emit import side_functions
-from matc.backends.glsl.forms import FORMS, LOCAL_SIZE, SURFACE_MEMBERS, prepare
+from matc.backends.glsl.forms import FORMS, LOCAL_SIZE, SURFACE_MEMBERS, interface_json, layer_sources, prepare
 from matc.backends.glsl.names import comment_text, layer_field
 from matc.backends.glsl.scene import Needs
 from matc.backends.wgsl.dialect import SCENE, WGSL, scene_member, wgsl_literal
@@ -238,12 +238,7 @@ def _compute_main(functions, needs, context, side):
     the image's size bake the whole plane at once; an engine bakes tiles)."""
     (sf, _), = functions
     sets = []
-    for layer in needs.layers:
-        src = context.layers.get(layer)
-        if src is None:
-            raise MatcError([diag("E700", f"the material reads geometry layer '{layer}', which the bake "
-                                          f"context lacks; give it a source in a scene file (--scene), "
-                                          f"e.g. \"layers\": {{\"{layer}\": \"u\"}}")])
+    for layer, src in layer_sources(needs, context):
         sets.append(f"    s.{layer_field(layer)} = {_layer_expr(src)};")
     normal, eye, view = bake_directions(context, side)
     layout, size = struct_layout(BAKE_MEMBERS)
@@ -285,12 +280,6 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>)
                      "members": [dict(e, value=values[e["name"]]) for e in layout]},
             "side": side, "function": sf.name}
     return src, info
-
-
-def interface_json(result: WgslResult) -> str:
-    import json
-    from matc.display import json_safe
-    return json_safe(json.dumps(result.interface, indent=2, sort_keys=False)) + "\n"
 
 
 __all__ = ["FORMS", "INTERFACE_VERSION", "WgslResult", "emit_wgsl", "interface_json", "struct_layout",
