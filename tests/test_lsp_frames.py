@@ -205,12 +205,22 @@ def _busy_lint_processes(pid: int) -> int:
     return count
 
 
-def _wait_until_idle(pid: int):
+def _wait_until_idle(pid: int, quiet_s: float = 1.0):
+    """Until no lint process has run for ``quiet_s``: a snapshot of idle is not
+    enough, as a job sent just before a close is read (and then stopped) after it."""
     import time
     deadline = time.monotonic() + 30     # a stop takes a declaration; the lint it stops, minutes
-    while _busy_lint_processes(pid) and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert _busy_lint_processes(pid) == 0          # the stale lint was stopped, not left to finish
+    quiet_since = None
+    while time.monotonic() < deadline:
+        now = time.monotonic()
+        if _busy_lint_processes(pid):
+            quiet_since = None
+        elif quiet_since is None:
+            quiet_since = now
+        elif now - quiet_since >= quiet_s:
+            return
+        time.sleep(0.05)
+    raise AssertionError("a lint process was still running 30 s later: the stale lint was not stopped")
 
 
 def test_published_diagnostics_are_bounded_with_a_count_of_the_rest(server, tmp_path):
