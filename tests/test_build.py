@@ -195,6 +195,11 @@ def test_a_failing_target_does_not_stop_the_others(tmp_path):
      "'record' holds the control character U+0000"),
     ("[build]\n[[build.target]]\nsources = ['materials/*.mat']\nout = \"o/\\u001b[2J{material}.png\"\n",
      "matc.toml:4:1", "'out' holds the control character U+001B"),
+    # a manifest nobody reviewed read (and echoed, in E100) /etc/passwd; an 'out' with no image extension failed late
+    ("[build]\n[[build.target]]\nsources = ['../../../../../../etc/pass*']\n", "matc.toml:3:1", "reaches outside the project"),
+    ("[build]\n[[build.target]]\nsources = ['/etc/passwd']\n", "matc.toml:3:1", "reaches outside the project"),
+    ("[build]\nout = 'o/{material}_{map}'\n[[build.target]]\nsources = ['materials/*.mat']\n", "matc.toml:2:1",
+     "'out' must end in .{ext} or one of .exr"),
 ])
 def test_a_bad_manifest_is_e930_with_its_place_and_exit_2(tmp_path, manifest, where, says):
     lib = _library(tmp_path, manifest)
@@ -541,9 +546,12 @@ def test_built_gltf_packages_pass_the_khronos_validator(tmp_path):
     # a package over a map of another target
     ('[[build.target]]\nsources = ["materials/flat.mat"]\nmtlx = "pkg/{material}.gltf"\nout = "m/{map}.exr"\n',
      "'mtlx' must name a .mtlx file"),
-    ('[[build.target]]\nsources = ["materials/bumpy.mat"]\nmtlx = "pkg/bumpy_normal.mtlx"\nout = "m/{map}.exr"\n'
-     'maps = ["color"]\n[[build.target]]\nsources = ["materials/bumpy.mat"]\nmaps = ["normal"]\n'
-     'out = "pkg/bumpy_normal.mtlx"\n', "two targets write pkg/bumpy_normal.mtlx"),
+    # a package's map over another target's map (a map's out that names no image is refused before: E930)
+    ('[[build.target]]\nsources = ["materials/bumpy.mat"]\nmtlx = "pkg/bumpy.mtlx"\nout = "m/{map}.exr"\n'
+     '[[build.target]]\nsources = ["materials/bumpy.mat"]\nmaps = ["normal"]\n'
+     'out = "m/normal.exr"\n', "two targets write m/normal.exr"),
+    ('[[build.target]]\nsources = ["materials/bumpy.mat"]\nmaps = ["normal"]\nout = "pkg/bumpy_normal.mtlx"\n',
+     "'out' must end in .{ext} or one of"),
     # a set whose maps would share one file
     ('[[build.target]]\nsources = ["materials/bumpy.mat"]\nset = true\nmaps = ["albedo", "normal"]\n'
      'out = "one/{material}.png"\n', "two targets write one/bumpy.png"),

@@ -266,7 +266,7 @@ def expand(build: dict, text: str, path: str) -> Manifest:
         problems.append(diag("E930", msg, _where(text, path, key, index)))
 
     default_out = build.get("out", DEFAULT_OUT)
-    problem = _pattern_problem(default_out)
+    problem = _out_problem(default_out)
     if problem:
         bad(problem, "out")
         default_out = None
@@ -312,6 +312,15 @@ def _pattern_problem(out) -> Optional[str]:
     if unknown:
         return f"'out' has unknown fields {', '.join(sorted(unknown))} (known: {', '.join(sorted(FIELDS))})"
     return None
+
+
+def _out_problem(out) -> Optional[str]:
+    """Why ``out`` is not a pattern of image files, or None."""
+    from matc.run.image_kinds import KINDS
+    problem = _pattern_problem(out)
+    if problem is None and not out.endswith("{ext}") and os.path.splitext(out)[1].lower() not in KINDS:
+        problem = f"'out' must end in .{{ext}} or one of {', '.join(KINDS)}: the extension says the image format"
+    return problem
 
 
 def _control_char(path: str) -> Optional[str]:
@@ -372,7 +381,7 @@ def _expand_one(spec: dict, i: int, root: str, default_out: Optional[str], out_s
     formats = _formats(spec, i, packages, bad)
     options = _options(spec, i, bad)
     out = spec.get("out", default_out)
-    problem = _pattern_problem(out) if "out" in spec else None
+    problem = _out_problem(out) if "out" in spec else None
     if problem:
         bad(problem, "out", i)
     if problem or out is None:      # (a bad [build] out is reported once, at its line)
@@ -416,13 +425,28 @@ def _targets_of(out: str, src: str, mat: str, size: tuple, fmt: str, opts: tuple
 def _sources(spec: dict, i: int, root: str, bad) -> list[str]:
     """The files the target's source patterns match, relative to ``root``, each once."""
     sources = []
+    inside = os.path.realpath(root or ".")
     for pattern in _strings(spec, "sources", None, bad, i):
         found = sorted(glob.glob(os.path.join(glob.escape(root), pattern), recursive=True))
-        found = [os.path.relpath(f, root) for f in found if os.path.isfile(f)]
+        found = [f for f in found if os.path.isfile(f)]
+        # a manifest nobody reviewed must not make matc read (and echo, in its
+        # diagnostics) files outside its project: links are followed to see
+        outside = [f for f in found if not _within(os.path.realpath(f), inside)]
+        if os.path.isabs(pattern) or outside:
+            bad(f"'{display(pattern)}' reaches outside the project; a source must be a file inside it", "sources", i)
+            continue
         if not found:
             bad(f"'{display(pattern)}' matches no file", "sources", i)
+        found = [os.path.relpath(f, root) for f in found]
         sources += [f for f in found if f not in sources]
     return sources
+
+
+def _within(path: str, folder: str) -> bool:
+    try:
+        return os.path.commonpath([os.path.normcase(path), os.path.normcase(folder)]) == os.path.normcase(folder)
+    except ValueError:          # another drive (Windows)
+        return False
 
 
 def _sizes(spec: dict, i: int, bad) -> list[tuple[int, int]]:
