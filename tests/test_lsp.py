@@ -147,6 +147,8 @@ async def test_hover(client, workdir):
     hov = await client.text_document_hover_async(T.HoverParams(**at(noise_line, 4, doc)))
     assert "`map_u`" in hov.contents.value and "`map_v`" in hov.contents.value
     assert "proven range: `[0, 1]`" in hov.contents.value     # perlin's, what the range analysis proves
+    # what it lowers to: noise and the uv * 8 product (its own), and uv's geometry (another binding's)
+    assert "lowers to 4 fragments (3 of its own): blender, color, geometry, noise" in hov.contents.value
     hov = await client.text_document_hover_async(T.HoverParams(**at(falloff, 12, doc)))
     assert "fn tint(x, c)" in hov.contents.value and "lib.mat" in hov.contents.value
     out = lines.index("    output color(front: lit * k, back: lit)")
@@ -172,6 +174,26 @@ async def test_inlay_hints_give_each_binding_its_proven_range(client, workdir):
     got = await client.text_document_inlay_hint_async(T.InlayHintParams(
         T.TextDocumentIdentifier(uri(path)), T.Range(T.Position(half, 0), T.Position(half + 1, 0))))
     assert [(h.position.line, h.label) for h in got] == [(half, ": ([0, 0.4], [0, 0.2], [0, 0.8])")]
+
+
+async def test_inlay_hints_give_each_approximation_its_measured_error(client, workdir):
+    """A call lowered to ramps that approximate it gets the error the fit
+    measured, as its N121 note says it; an exact one (floor) gets none."""
+    path = workdir / "approx.mat"
+    text = ("fn wave(x) = sin(x)\nmaterial a {\n    n = noise(perlin, view())\n"
+            "    s = sin(n * 4) + floor(n * 3) + wave(n)\n    output color(front: pow(n, 2.2) * s)\n}\n")
+    await open_doc(client, path, text)
+    notes = [d for d in matc.lint(matc.Source(text, str(path))).diagnostics if d.code == "N121"]
+    errors = {(d.span.end_line - 1, d.span.end_col - 1): d.message.split("max error ")[1].split(" ")[0]
+              for d in notes}
+    assert len(errors) == 3             # sin(n * 4), pow(n, 2.2) and wave's sin(x)
+    got = await client.text_document_inlay_hint_async(T.InlayHintParams(
+        T.TextDocumentIdentifier(uri(path)), T.Range(T.Position(0, 0), T.Position(7, 0))))
+    shown = {(h.position.line, h.position.character): h.label for h in got if h.label.startswith("≈")}
+    assert shown == {at: f"≈ ±{e}" for at, e in errors.items()}
+    lines = text.split("\n")
+    hov = await client.text_document_hover_async(T.HoverParams(**at(3, 4, uri(path))))
+    assert f"`sin()` ≈ ±{errors[(3, lines[3].index('sin(n * 4)') + 10)]}" in hov.contents.value
 
 
 async def test_semantic_tokens_say_what_each_word_is(client, workdir):

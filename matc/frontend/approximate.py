@@ -74,6 +74,21 @@ class Pending:
     span: Optional[Span]
 
 
+@dataclass(frozen=True)
+class Fitted:
+    """One call lowered to ramps that approximate it, as fitted: what its
+    N121 note says, kept as numbers (Material.approximations) for the
+    language server's hints."""
+    span: Optional[Span]     # the call's
+    func: str
+    error: float             # the bound on |f - ramps| over the argument's range (max over channels)
+    target: float
+    ramps: int
+
+    @property
+    def error_text(self) -> str:
+        """The bound as N121 writes it: three digits, rounded up."""
+        return _up(self.error)
 
 
 def exact_value(func: str, consts: tuple, x: tuple) -> tuple:
@@ -233,10 +248,12 @@ def _channel_spans(rng) -> tuple:
     return tuple((0.0, 0.0) if iv.empty else (iv.lo, iv.hi) for iv in rng.channels)
 
 
-def resolve(frags: dict, pending: list, target: float, ranges, skip: set) -> tuple[dict, list]:
+def resolve(frags: dict, pending: list, target: float, ranges, skip: set,
+            fitted: Optional[list] = None) -> tuple[dict, list]:
     """Replace every placeholder of ``pending`` in ``frags`` by its ramps,
     dependencies first; (the new fragments, the diagnostics: a note per
-    approximation, an error per range that cannot be bounded).  ``ranges``
+    approximation, an error per range that cannot be bounded); each
+    approximation's Fitted goes to ``fitted`` too, where given.  ``ranges``
     is a matc.passes.ranges.RangeAnalysis of the graph as it grows.  Placeholders
     in ``skip`` (whose argument failed, or that lie on a cycle) and those
     that fail become one-point ramps of NaN, quietly."""
@@ -258,7 +275,7 @@ def resolve(frags: dict, pending: list, target: float, ranges, skip: set) -> tup
         p, holder = by_id[fid], frags[fid]
         ramps = None
         if fid not in skip and holder.mapping in frags:
-            ramps = _lower(p, frags, holder.mapping, target, ranges, diags)
+            ramps = _lower(p, frags, holder.mapping, target, ranges, diags, fitted)
         if ramps is None:
             frags[fid] = _replace(holder, points=(ir.RampPoint(0.0, math.nan, math.nan, math.nan),))
         else:
@@ -266,7 +283,7 @@ def resolve(frags: dict, pending: list, target: float, ranges, skip: set) -> tup
     return frags, diags
 
 
-def _lower(p: Pending, frags: dict, arg: int, target: float, ranges, diags: list):
+def _lower(p: Pending, frags: dict, arg: int, target: float, ranges, diags: list, fitted: Optional[list]):
     """The ramps (reading ``arg``) that ``p`` lowers to; None after an error (in ``diags``)."""
     from matc.ir.graph import dependencies_first
     sub = dependencies_first([arg], lambda i: [r for r in ir.links(frags[i]) if r in frags])
@@ -299,6 +316,8 @@ def _lower(p: Pending, frags: dict, arg: int, target: float, ranges, diags: list
              for c, low in lowered.items() for part in low.chain]
     if p.func in APPROXIMATED and any(low.low != low.high for low in lowered.values()):
         diags.append(_note(p, lowered, len(ramps), target, grey))
+        if fitted is not None:
+            fitted.append(Fitted(p.span, p.func, max(low.error for low in lowered.values()), target, len(ramps)))
     return ramps
 
 

@@ -58,6 +58,7 @@ class MaterialLowering(BindingLowering, CallLowering, ConstantLowering):
         self.approx_error = approx_error
         self.range_context = range_context      # the BakeContext ranges are proven in (None: the default)
         self.pending: list[Pending] = []         # calls lowered to placeholder ramps (matc.frontend.approximate)
+        self.fitted: list = []                   # their approximations' errors (approximate.Fitted)
         self.scope = scope
         self.diags = diags
         self.main = Builder(on_full=self.too_many)
@@ -118,7 +119,8 @@ class MaterialLowering(BindingLowering, CallLowering, ConstantLowering):
                          for n, b in self.bindings.items()
                          if self.root_of(n) is not None and not _is_placeholder(b.expr))
         return ir.Material(self.decl.name, frags, self.decl.span, bindings, ids_written=False,
-                           failed=self.failed(frags), field_spans=self.field_spans)
+                           failed=self.failed(frags), field_spans=self.field_spans,
+                           approximations=tuple(self.fitted))
 
     def approximate(self, frags: dict) -> dict:
         """The placeholders of calls that lower to ramps, resolved now that
@@ -135,7 +137,7 @@ class MaterialLowering(BindingLowering, CallLowering, ConstantLowering):
             if needs is None or self.stand_ins.intersection(needs):
                 skip.add(p.fid)
         frags, diags = approximate.resolve(frags, self.pending, self.approx_error,
-                                           RangeAnalysis(self.range_context), skip)
+                                           RangeAnalysis(self.range_context), skip, self.fitted)
         self.diags.extend(diags)
         return frags
 

@@ -468,6 +468,10 @@ class Material:
     #: Set by matc.passes.run_pipeline when its checks found no error (the
     #: transforms keep a checked graph checked): back-ends then do not check again.
     checked: bool = field(default=False, compare=False, repr=False)
+    #: Source: each call lowered to ramps that approximate it (sin, pow, ...),
+    #: with its measured error (matc.frontend.approximate.Fitted), in the
+    #: order of their N121 notes; what the language server's hints show.
+    approximations: tuple = field(default=(), compare=False, repr=False)
 
     def outputs(self) -> list[tuple[int, Output]]:
         return [(i, f) for i, f in self.fragments.items() if isinstance(f, Output)]

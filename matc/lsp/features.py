@@ -169,15 +169,16 @@ def _fmt_triple(v) -> str:
     return "rgb(" + ", ".join(repr(x) for x in v) + ")"
 
 
-def binding_facts(loaded, material: str, name: str) -> list[str]:
-    """What the lowered graph says of a binding: its folded value, the layers
-    and bitmaps it reads."""
+def binding_facts(loaded, material: str, name: str, decl_span: Optional[Span] = None) -> list[str]:
+    """What the lowered graph says of a binding: its folded value or proven
+    range, the fragments it lowers to, the approximations in its expression
+    (``decl_span``: where it is), the layers and bitmaps it reads."""
     from matc.passes.fold import known_constants
     from matc.ir.graph import reachable, successors
     m = next((m for m in getattr(loaded, "materials", ()) if m.name == material), None)
     b = m and next((b for b in m.bindings if b.name == name), None)
-    if b is None or not isinstance(b.fragment, int) or b.fragment not in m.fragments:
-        return []
+    if b is None or not isinstance(b.fragment, int) or b.fragment not in m.fragments or b.fragment in m.failed:
+        return []           # (a failed expression's stand-in is no lowering of it: its errors say why)
     out = []
     value = known_constants(m).get(b.fragment)
     if value is not None:
@@ -186,8 +187,16 @@ def binding_facts(loaded, material: str, name: str) -> list[str]:
         from matc.passes.ranges import range_of
         r = range_of(m.fragments, b.fragment)
         out.append(f"proven range: `{r}` (every bake)" if r.bounded else "proven range: none (unbounded)")
+    succ = successors(m)
+    mine = reachable(succ, [b.fragment])
+    out.append(lowers_to(m, b, mine, succ))
+    fitted = [a for a in m.approximations if a.span is not None and decl_span is not None
+              and a.span.file == decl_span.file and contains(decl_span, a.span.line, a.span.col)]
+    if fitted:
+        out.append("approximated: " + ", ".join(f"`{a.func}()` ≈ ±{a.error_text} ({a.ramps} ramp"
+                                                f"{'s' * (a.ramps != 1)})" for a in fitted))
     layers, bitmaps = [], []
-    for fid in sorted(reachable(successors(m), [b.fragment])):
+    for fid in sorted(mine):
         f = m.fragments.get(fid)
         if isinstance(f, (Geometry, Texture)):
             layers += [x for x in (f.layer_r, f.layer_g, f.layer_b) if isinstance(x, str) and x]
@@ -198,6 +207,22 @@ def binding_facts(loaded, material: str, name: str) -> list[str]:
     if bitmaps:
         out.append("reads bitmaps: " + ", ".join(f"node {x}" for x in dict.fromkeys(bitmaps)))
     return out
+
+
+def lowers_to(m, b, mine: set, succ: dict) -> str:
+    """The fragments a binding's value is made of, by type, and how many of
+    them are its own: not also part of another binding it uses."""
+    from matc.ir.graph import reachable
+    used = [c.fragment for c in m.bindings if c is not b and c.fragment in mine and c.fragment != b.fragment]
+    own = len(mine - reachable(succ, used))
+    kinds: dict = {}
+    for fid in mine:
+        kind = m.fragments[fid].TYPE.name.lower()
+        kinds[kind] = kinds.get(kind, 0) + 1
+    counts = ", ".join(f"{k} ×{n}" if n > 1 else k for k, n in sorted(kinds.items(), key=lambda kv: (-kv[1], kv[0])))
+    n = len(mine)
+    return (f"lowers to {n} fragment{'s' * (n != 1)}" + (f" ({own} of its own)" if own != n else "")
+            + f": {counts}")
 
 
 def hover(index: Index, lines: Lines, line: int, col: int, loaded=None, diagnostics=()) -> Optional[T.Hover]:
@@ -260,7 +285,7 @@ def _hover_text(index, lines, occ, loaded) -> Optional[str]:
     if sym.kind == PARAMETER:
         return f"parameter `{sym.name}` of function `{sym.decl.name}`"
     if sym.kind == BINDING:
-        facts = binding_facts(loaded, sym.scope.name, sym.name) if loaded is not None else []
+        facts = binding_facts(loaded, sym.scope.name, sym.name, sym.decl.span) if loaded is not None else []
         return "\n\n".join([f"```matc\n{_source(sym.decl.span, lines)}\n```",
                             f"binding in material `{sym.scope.name}`", *facts])
     if sym.kind == MATERIAL:

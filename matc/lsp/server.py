@@ -417,7 +417,7 @@ async def inlay_hint(ls: MatcServer, params: T.InlayHintParams):
         if st is None:
             return None
         first, last = params.range.start.line + 1, params.range.end.line + 1
-        return inlay_hints(st.text, st.lines, first, last, lambda line: ls.focused(st, line).loaded)
+        return inlay_hints(st.text, st.lines, st.path, first, last, lambda line: ls.focused(st, line).loaded)
     return await ls.on_worker(work)
 
 
