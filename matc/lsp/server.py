@@ -32,10 +32,12 @@ from matc.version import __version__
 from matc.diagnostics import MatcError, Severity
 from matc.project.fixes import fixes_for, line_starts
 from matc.lsp import features as F
-from matc.lsp import tokens
+from matc.lsp import preview, tokens
 from matc.lsp.index import DOCUMENTS, FORMATTED, build_index
 from matc.lsp.linting import Linters
 from matc.lsp.lint_worker import lint as lint_in_server
+from matc.lsp import preview_worker
+from matc.frontend import ast as A
 
 #: Seconds between the last edit and the lint it starts: short, since a lint
 #: after an edit re-lints only what the edit touched and a stale one stops at
@@ -115,6 +117,7 @@ class MatcServer(LanguageServer):
         self.pending: dict[str, asyncio.Task] = {}
         self.states: dict[str, State] = {}
         self.focus_cache: dict[tuple, State] = {}   # by (path, text), oldest first
+        self.previews = preview.Baker()
 
     def state(self, uri: str) -> Optional[State]:
         """The state of the document's current text (made on the worker
@@ -297,8 +300,52 @@ async def hover(ls: MatcServer, params: T.HoverParams):
         loaded = st.loaded if occ is not None and occ.symbol is not None and occ.symbol.kind == "binding" else None
         # findings of an older text are at positions of that text: left out
         diags = st.diagnostics if st.diagnostics_of == st.version else ()
-        return F.hover(st.index, st.lines, line, col, loaded, diags)
+        got = F.hover(st.index, st.lines, line, col, loaded, diags)
+        if occ is not None and occ.symbol is not None and occ.symbol.kind == "material":
+            got = preview.with_image(got, st.path, occ.symbol.name, st.text)     # st: the material's text alone
+        return got
     return await ls.on_worker(work)
+
+
+@server.feature(T.TEXT_DOCUMENT_CODE_LENS, T.CodeLensOptions(resolve_provider=False))
+@guarded("codeLens")
+async def code_lens(ls: MatcServer, params: T.CodeLensParams):
+    def work():
+        st = _source_state(ls, params.text_document.uri)
+        return st and preview.code_lenses(st.index, st.lines, params.text_document.uri)
+    return await ls.on_worker(work)
+
+
+@server.command(preview.COMMAND)
+async def bake_preview(ls: MatcServer, *args):
+    """matc.bakePreview(uri, material): the material's preview, baked into
+    the cache (matc.lsp.preview); {"uri", "path"} of the PNG, or null and a
+    message that says why there is none."""
+    if len(args) != 2 or not all(isinstance(a, str) for a in args):
+        from pygls.exceptions import JsonRpcInvalidParams
+        raise JsonRpcInvalidParams(f"{preview.COMMAND} takes a document's URI and a material's name")
+    uri, name = args
+
+    def material_text():
+        st = _source_state(ls, uri)
+        items = st.index.module.items if st is not None and st.index.module else ()
+        decl = next((i for i in items if isinstance(i, A.MaterialDecl) and i.name == name), None)
+        return decl and (st.path, ls.focused(st, decl.name_span.line).text)
+    try:
+        found = await ls.on_worker(material_text)
+        if found is None:
+            out, problem = None, f"{uri} has no material '{name}'"
+        else:
+            out, problem = await ls.previews.bake(found[1], found[0], name,
+                                                  lambda job: ls.on_worker(preview_worker.bake, job))
+    except Exception as e:          # whatever it was, the user is told and the server goes on
+        log_failure(ls, "bakePreview")
+        out, problem = None, f"{type(e).__name__}: {e}"
+    if out is None:
+        ls.window_show_message(T.ShowMessageParams(T.MessageType.Error, f"matc: no preview of '{name}': {problem}"))
+        return None
+    ls.window_show_message(T.ShowMessageParams(T.MessageType.Info, f"matc: preview of '{name}' written to {out}"))
+    return {"uri": F.uri_of(str(out)), "path": str(out)}
 
 
 @server.feature(T.TEXT_DOCUMENT_DEFINITION)
