@@ -10,7 +10,7 @@ import pytest
 
 pytest_lsp = pytest.importorskip("pytest_lsp")
 from lsprotocol import types as T  # noqa: E402
-from pygls.uris import from_fs_path  # noqa: E402
+from pygls.uris import from_fs_path, to_fs_path  # noqa: E402
 from pytest_lsp import ClientServerConfig, LanguageClient  # noqa: E402
 
 import matc  # noqa: E402
@@ -441,6 +441,16 @@ async def test_rename_binding_and_function(client, workdir):
     got = await client.text_document_rename_async(T.RenameParams(new_name="y", **at(0, 5, doc)))
     assert sorted((e.range.start.line, e.range.start.character) for e in got.changes[doc]) == \
         [(0, 5), (0, 10), (2, 26)]
+    # a new name that is taken, or means something already, is refused (an error response, not a crash)
+    text = "fn f(x, y) = x * y\nmaterial r {\n    a = rgb(1, 0, 0)\n    b = a * inf\n    output color(front: f(a, b))\n}\n"
+    await open_doc(client, path, text, version=6)
+    for new_name, where, why in (("b", (2, 4), "already bound in material 'r'"), ("inf", (2, 4), "a constant"),
+                                 ("y", (0, 5), "already a parameter in function 'f'"), ("9a", (2, 4), "not a name"),
+                                 ("material", (2, 4), "a word of the language"), ("light", (0, 3), "word")):
+        with pytest.raises(Exception, match=why):
+            await client.text_document_rename_async(T.RenameParams(new_name=new_name, **at(*where, doc)))
+    got = await client.text_document_rename_async(T.RenameParams(new_name="c", **at(2, 4, doc)))
+    assert len(got.changes[doc]) == 3           # and the server goes on
 
 
 async def test_rename_a_function_across_the_files_that_use_it(client, tmp_path):
@@ -460,6 +470,55 @@ async def test_rename_a_function_across_the_files_that_use_it(client, tmp_path):
     assert all(e.new_text == "shine" for es in got.changes.values() for e in es)
     turbulence = b_text.split("\n")[3].index("turbulence")
     assert await client.text_document_rename_async(T.RenameParams(new_name="t", **at(3, turbulence, b))) is None
+
+
+async def test_references_and_rename_reach_every_file_of_the_workspace_that_imports_the_function(client, tmp_path):
+    """Files of the workspace folders never opened are read from disk: those
+    that import the function's file (directly or through another) are in its
+    references and its rename; a file with a function of the same name of its
+    own, and hidden folders, are not."""
+    files = {"glow.mat": "fn glow(x) = x * 2\n",
+             "a.mat": 'import "glow.mat"\nmaterial a {\n    output color(front: glow(view()))\n}\n',
+             "c.mat": 'import "glow.mat"\nimport "common.mat"\nmaterial c {\n'
+                          '    output color(front: turbulence(glow(view())))\n}\n',
+             "mid.mat": 'import "glow.mat"\nfn twice(x) = glow(glow(x))\n',
+             "d.mat": 'import "mid.mat"\nmaterial d {\n    output color(front: twice(view()) + glow(view()))\n}\n',
+             "own.mat": 'fn glow(x) = x\nmaterial e {\n    output color(front: glow(view()))\n}\n',
+             ".hidden/h.mat": 'import "../glow.mat"\nmaterial h {\n    output color(front: glow(view()))\n}\n'}
+    for name, text in files.items():
+        (tmp_path / name).parent.mkdir(exist_ok=True)
+        (tmp_path / name).write_text(text)
+    folder = T.WorkspaceFolder(uri(tmp_path), "w")
+    client.workspace_did_change_workspace_folders(T.DidChangeWorkspaceFoldersParams(
+        T.WorkspaceFoldersChangeEvent(added=[folder], removed=[])))
+    try:
+        a = uri(tmp_path / "a.mat")
+        await open_doc(client, tmp_path / "a.mat", files["a.mat"])
+        refs = await client.text_document_references_async(T.ReferenceParams(
+            context=T.ReferenceContext(include_declaration=True), **at(2, 24, a)))
+        want = {"a.mat": [(2, 24)], "glow.mat": [(0, 3)], "c.mat": [(3, 35)], "mid.mat": [(1, 14), (1, 19)],
+                "d.mat": [(2, 40)]}
+        assert _by_file(refs, tmp_path, lambda r: r.range) == want
+        refs = await client.text_document_references_async(T.ReferenceParams(
+            context=T.ReferenceContext(include_declaration=False), **at(2, 24, a)))
+        assert _by_file(refs, tmp_path, lambda r: r.range) == {k: v for k, v in want.items() if k != "glow.mat"}
+        got = await client.text_document_rename_async(T.RenameParams(new_name="shine", **at(2, 24, a)))
+        edits = [T.Location(u, e.range) for u, es in got.changes.items() for e in es]
+        assert _by_file(edits, tmp_path, lambda r: r.range) == want
+        # a name a file the rename edits already has (c.mat imports common.mat's turbulence): refused
+        with pytest.raises(Exception, match="'turbulence' is already a function"):
+            await client.text_document_rename_async(T.RenameParams(new_name="turbulence", **at(2, 24, a)))
+    finally:
+        client.workspace_did_change_workspace_folders(T.DidChangeWorkspaceFoldersParams(
+            T.WorkspaceFoldersChangeEvent(added=[], removed=[folder])))
+
+
+def _by_file(locations, root: Path, rng) -> dict:
+    out: dict = {}
+    for loc in locations:
+        name = Path(to_fs_path(loc.uri)).relative_to(root).as_posix()
+        out.setdefault(name, []).append((rng(loc).start.line, rng(loc).start.character))
+    return {k: sorted(v) for k, v in out.items()}
 
 
 async def test_completion(client, workdir):

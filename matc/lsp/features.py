@@ -22,11 +22,9 @@ from matc.frontend.builtins import (BUILTINS, CANONICAL_WORDS, CONSTANT_NAMES, E
                                     Builtin, Param)
 from matc.frontend.loader import stdlib_dirs
 from matc.ir.fragments import OUTPUT_LABELS, Geometry, Span, Texture
-from matc.lsp.index import BINDING, FUNCTION, IMPORTED, MATERIAL, PARAMETER, Index, Symbol, build_index, contains
+from matc.lsp.index import BINDING, FUNCTION, IMPORTED, MATERIAL, PARAMETER, Index, Symbol, contains
 from matc.passes.lint import BITMAP_LAYERS, GEOMETRY_LAYERS
 
-KEYWORDS = ("material", "fn", "import", "output")
-_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
 
 # --------------------------------------------------------------------------- positions
@@ -325,20 +323,26 @@ def definition(index: Index, lines: Lines, line: int, col: int) -> Optional[list
     return [location(occ.symbol.span, index.path, lines)]
 
 
-def references(index: Index, lines: Lines, line: int, col: int, declaration: bool) -> Optional[list[T.Location]]:
+def references(index: Index, lines: Lines, line: int, col: int, declaration: bool,
+               workspace: Callable[[], Iterable[tuple[str, str]]] = lambda: ()) -> Optional[list[T.Location]]:
+    """Every place that names the symbol at the cursor; for a function, in
+    every file of ``workspace()`` (as for rename) that uses it too, and in
+    the file that defines it."""
+    from matc.lsp.workspace import uses_elsewhere
     occ = index.at(line, col)
     if occ is None or occ.symbol is None:
         return None
     sym = occ.symbol
     out = [location(o.span, index.path, lines) for o in index.references(sym)
            if declaration or o.span != sym.span]
-    if declaration and sym.span.file != index.path:
-        out.insert(0, location(sym.span, index.path, lines))
+    if sym.kind != FUNCTION:
+        return out
+    home = os.path.realpath(sym.span.file)
+    for path, text, _, spans in uses_elsewhere(sym, index, itertools.chain(workspace(), from_disk([sym.span.file]))):
+        there, same = Lines(text), os.path.realpath(path) == home
+        out += [T.Location(uri_of(path), there.range(s)) for s in spans
+                if declaration or not (same and (s.line, s.col) == (sym.span.line, sym.span.col))]
     return out
-
-
-def _same_file(a: str, b: str) -> bool:
-    return os.path.realpath(a) == os.path.realpath(b)
 
 
 def _in_stdlib(path: str) -> bool:
@@ -392,26 +396,23 @@ def rename(index: Index, lines: Lines, uri: str, line: int, col: int, new: str,
            workspace: Callable[[], Iterable[tuple[str, str]]] = lambda: ()) -> Optional[T.WorkspaceEdit]:
     """The edits of a rename.  A function is renamed in every file that
     defines or uses it: this one, and the (path, text) pairs ``workspace()``
-    gives (the open documents, then the project's other .mat files)."""
+    gives (the open documents, then the project's other .mat files); a new
+    name that is no name or already means something there is refused
+    (ValueError, matc.lsp.workspace.check_new_name)."""
+    from matc.lsp.workspace import check_new_name, uses_elsewhere
     sym = rename_target(index, line, col)
     if sym is None:
         return None
-    if not _NAME.match(new) or new in KEYWORDS or new in BUILTINS:
-        raise ValueError(f"'{new}' cannot name a {sym.kind}")
-    changes = {uri: [T.TextEdit(lines.range(o.span), new) for o in index.references(sym)]}
     if sym.kind != FUNCTION:
-        return T.WorkspaceEdit(changes=changes)
-    seen = {os.path.realpath(index.path)}
-    for path, text in itertools.chain(workspace(), from_disk([sym.span.file])):
-        if os.path.realpath(path) in seen:
-            continue
-        seen.add(os.path.realpath(path))
-        other = build_index(text, path)
-        spans = [o.span for o in other.occurrences if o.symbol is not None and o.symbol.kind == FUNCTION
-                 and o.symbol.name == sym.name and _same_file(o.symbol.span.file, sym.span.file)]
-        if spans:
-            there = Lines(text)
-            changes[uri_of(path)] = [T.TextEdit(there.range(s), new) for s in spans]
+        check_new_name(sym, index, new)
+        return T.WorkspaceEdit(changes={uri: [T.TextEdit(lines.range(o.span), new) for o in index.references(sym)]})
+    check_new_name(sym, index, new)         # before any other file is read
+    elsewhere = list(uses_elsewhere(sym, index, itertools.chain(workspace(), from_disk([sym.span.file]))))
+    check_new_name(sym, index, new, [other for _, _, other, _ in elsewhere])
+    changes = {uri: [T.TextEdit(lines.range(o.span), new) for o in index.references(sym)]}
+    for path, text, _, spans in elsewhere:
+        there = Lines(text)
+        changes[uri_of(path)] = [T.TextEdit(there.range(s), new) for s in spans]
     return T.WorkspaceEdit(changes=changes)
 
 

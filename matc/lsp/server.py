@@ -35,6 +35,7 @@ from matc.lsp import features as F
 from matc.lsp import preview, tokens
 from matc.lsp.index import DOCUMENTS, FORMATTED, build_index
 from matc.lsp.linting import Linters
+from matc.lsp.workspace import MAX_WORKSPACE_FILES
 from matc.lsp.lint_worker import lint as lint_in_server
 from matc.lsp import preview_worker
 from matc.frontend import ast as A
@@ -363,7 +364,7 @@ async def references(ls: MatcServer, params: T.ReferenceParams):
     def work():
         st = _source_state(ls, params.text_document.uri)
         return st and F.references(st.index, st.lines, *_at(st, params.position),
-                                   params.context.include_declaration)
+                                   params.context.include_declaration, lambda: _workspace_texts(ls))
     return await ls.on_worker(work)
 
 
@@ -392,7 +393,7 @@ def _workspace_texts(ls: MatcServer):
     roots = [doc_path(f.uri) for f in ls.workspace.folders.values()] or \
         ([ls.workspace.root_path] if ls.workspace.root_path else [])
     opened = {os.path.realpath(p) for p in open_paths}
-    yield from F.from_disk(p for p in F.project_files([r for r in roots if r])
+    yield from F.from_disk(p for p in F.project_files([r for r in roots if r], MAX_WORKSPACE_FILES)
                             if os.path.realpath(p) not in opened)
 
 
