@@ -513,6 +513,28 @@ async def test_references_and_rename_reach_every_file_of_the_workspace_that_impo
             T.WorkspaceFoldersChangeEvent(added=[], removed=[folder])))
 
 
+async def test_the_workspace_scan_is_bounded_and_parses_only_the_files_that_name_the_function(tmp_path,
+                                                                                             monkeypatch):
+    from matc.lsp import features as F, workspace
+    from matc.lsp.index import build_index
+    for k in range(4):
+        (tmp_path / f"f{k}.mat").write_text("")
+    (tmp_path / ".hidden").mkdir()
+    (tmp_path / ".hidden" / "h.mat").write_text("")
+    assert [Path(p).name for p in F.project_files([str(tmp_path)], 3)] == ["f0.mat", "f1.mat", "f2.mat"]
+    text = "fn glow(x) = x\nmaterial m {\n    output color(front: glow(view()))\n}\n"
+    (tmp_path / "main.mat").write_text(text)
+    index = build_index(text, str(tmp_path / "main.mat"))
+    parsed = []
+    monkeypatch.setattr(workspace, "build_index", lambda t, p: parsed.append(p) or build_index(t, p))
+    texts = [(str(tmp_path / "main.mat"), text), (str(tmp_path / "other.mat"), "material o { a = view() }\n"),
+             (str(tmp_path / "glowing.mat"), "material g { glowing = view() }\n"),
+             (str(tmp_path / "uses.mat"), 'import "main.mat"\nmaterial u { output color(front: glow(view())) }\n')]
+    got = list(workspace.uses_elsewhere(index.functions["glow"], index, texts))
+    assert [(Path(p).name, [(s.line, s.col) for s in spans]) for p, _, _, spans in got] == [("uses.mat", [(2, 34)])]
+    assert parsed == [str(tmp_path / "uses.mat")]   # the others do not name glow; this file is not read again
+
+
 def _by_file(locations, root: Path, rng) -> dict:
     out: dict = {}
     for loc in locations:
