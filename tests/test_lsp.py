@@ -10,7 +10,7 @@ import pytest
 
 pytest_lsp = pytest.importorskip("pytest_lsp")
 from lsprotocol import types as T  # noqa: E402
-from pygls.uris import from_fs_path  # noqa: E402
+from pygls.uris import from_fs_path, to_fs_path  # noqa: E402
 from pytest_lsp import ClientServerConfig, LanguageClient  # noqa: E402
 
 import matc  # noqa: E402
@@ -147,6 +147,8 @@ async def test_hover(client, workdir):
     hov = await client.text_document_hover_async(T.HoverParams(**at(noise_line, 4, doc)))
     assert "`map_u`" in hov.contents.value and "`map_v`" in hov.contents.value
     assert "proven range: `[0, 1]`" in hov.contents.value     # perlin's, what the range analysis proves
+    # what it lowers to: noise and the uv * 8 product (its own), and uv's geometry (another binding's)
+    assert "lowers to 4 fragments (3 of its own): blender, color, geometry, noise" in hov.contents.value
     hov = await client.text_document_hover_async(T.HoverParams(**at(falloff, 12, doc)))
     assert "fn tint(x, c)" in hov.contents.value and "lib.mat" in hov.contents.value
     out = lines.index("    output color(front: lit * k, back: lit)")
@@ -172,6 +174,26 @@ async def test_inlay_hints_give_each_binding_its_proven_range(client, workdir):
     got = await client.text_document_inlay_hint_async(T.InlayHintParams(
         T.TextDocumentIdentifier(uri(path)), T.Range(T.Position(half, 0), T.Position(half + 1, 0))))
     assert [(h.position.line, h.label) for h in got] == [(half, ": ([0, 0.4], [0, 0.2], [0, 0.8])")]
+
+
+async def test_inlay_hints_give_each_approximation_its_measured_error(client, workdir):
+    """A call lowered to ramps that approximate it gets the error the fit
+    measured, as its N121 note says it; an exact one (floor) gets none."""
+    path = workdir / "approx.mat"
+    text = ("fn wave(x) = sin(x)\nmaterial a {\n    n = noise(perlin, view())\n"
+            "    s = sin(n * 4) + floor(n * 3) + wave(n)\n    output color(front: pow(n, 2.2) * s)\n}\n")
+    await open_doc(client, path, text)
+    notes = [d for d in matc.lint(matc.Source(text, str(path))).diagnostics if d.code == "N121"]
+    errors = {(d.span.end_line - 1, d.span.end_col - 1): d.message.split("max error ")[1].split(" ")[0]
+              for d in notes}
+    assert len(errors) == 3             # sin(n * 4), pow(n, 2.2) and wave's sin(x)
+    got = await client.text_document_inlay_hint_async(T.InlayHintParams(
+        T.TextDocumentIdentifier(uri(path)), T.Range(T.Position(0, 0), T.Position(7, 0))))
+    shown = {(h.position.line, h.position.character): h.label for h in got if h.label.startswith("≈")}
+    assert shown == {at: f"≈ ±{e}" for at, e in errors.items()}
+    lines = text.split("\n")
+    hov = await client.text_document_hover_async(T.HoverParams(**at(3, 4, uri(path))))
+    assert f"`sin()` ≈ ±{errors[(3, lines[3].index('sin(n * 4)') + 10)]}" in hov.contents.value
 
 
 async def test_semantic_tokens_say_what_each_word_is(client, workdir):
@@ -419,6 +441,16 @@ async def test_rename_binding_and_function(client, workdir):
     got = await client.text_document_rename_async(T.RenameParams(new_name="y", **at(0, 5, doc)))
     assert sorted((e.range.start.line, e.range.start.character) for e in got.changes[doc]) == \
         [(0, 5), (0, 10), (2, 26)]
+    # a new name that is taken, or means something already, is refused (an error response, not a crash)
+    text = "fn f(x, y) = x * y\nmaterial r {\n    a = rgb(1, 0, 0)\n    b = a * inf\n    output color(front: f(a, b))\n}\n"
+    await open_doc(client, path, text, version=6)
+    for new_name, where, why in (("b", (2, 4), "already bound in material 'r'"), ("inf", (2, 4), "a constant"),
+                                 ("y", (0, 5), "already a parameter in function 'f'"), ("9a", (2, 4), "not a name"),
+                                 ("material", (2, 4), "a word of the language"), ("light", (0, 3), "word")):
+        with pytest.raises(Exception, match=why):
+            await client.text_document_rename_async(T.RenameParams(new_name=new_name, **at(*where, doc)))
+    got = await client.text_document_rename_async(T.RenameParams(new_name="c", **at(2, 4, doc)))
+    assert len(got.changes[doc]) == 3           # and the server goes on
 
 
 async def test_rename_a_function_across_the_files_that_use_it(client, tmp_path):
@@ -438,6 +470,77 @@ async def test_rename_a_function_across_the_files_that_use_it(client, tmp_path):
     assert all(e.new_text == "shine" for es in got.changes.values() for e in es)
     turbulence = b_text.split("\n")[3].index("turbulence")
     assert await client.text_document_rename_async(T.RenameParams(new_name="t", **at(3, turbulence, b))) is None
+
+
+async def test_references_and_rename_reach_every_file_of_the_workspace_that_imports_the_function(client, tmp_path):
+    """Files of the workspace folders never opened are read from disk: those
+    that import the function's file (directly or through another) are in its
+    references and its rename; a file with a function of the same name of its
+    own, and hidden folders, are not."""
+    files = {"glow.mat": "fn glow(x) = x * 2\n",
+             "a.mat": 'import "glow.mat"\nmaterial a {\n    output color(front: glow(view()))\n}\n',
+             "c.mat": 'import "glow.mat"\nimport "common.mat"\nmaterial c {\n'
+                          '    output color(front: turbulence(glow(view())))\n}\n',
+             "mid.mat": 'import "glow.mat"\nfn twice(x) = glow(glow(x))\n',
+             "d.mat": 'import "mid.mat"\nmaterial d {\n    output color(front: twice(view()) + glow(view()))\n}\n',
+             "own.mat": 'fn glow(x) = x\nmaterial e {\n    output color(front: glow(view()))\n}\n',
+             ".hidden/h.mat": 'import "../glow.mat"\nmaterial h {\n    output color(front: glow(view()))\n}\n'}
+    for name, text in files.items():
+        (tmp_path / name).parent.mkdir(exist_ok=True)
+        (tmp_path / name).write_text(text)
+    folder = T.WorkspaceFolder(uri(tmp_path), "w")
+    client.workspace_did_change_workspace_folders(T.DidChangeWorkspaceFoldersParams(
+        T.WorkspaceFoldersChangeEvent(added=[folder], removed=[])))
+    try:
+        a = uri(tmp_path / "a.mat")
+        await open_doc(client, tmp_path / "a.mat", files["a.mat"])
+        refs = await client.text_document_references_async(T.ReferenceParams(
+            context=T.ReferenceContext(include_declaration=True), **at(2, 24, a)))
+        want = {"a.mat": [(2, 24)], "glow.mat": [(0, 3)], "c.mat": [(3, 35)], "mid.mat": [(1, 14), (1, 19)],
+                "d.mat": [(2, 40)]}
+        assert _by_file(refs, tmp_path, lambda r: r.range) == want
+        refs = await client.text_document_references_async(T.ReferenceParams(
+            context=T.ReferenceContext(include_declaration=False), **at(2, 24, a)))
+        assert _by_file(refs, tmp_path, lambda r: r.range) == {k: v for k, v in want.items() if k != "glow.mat"}
+        got = await client.text_document_rename_async(T.RenameParams(new_name="shine", **at(2, 24, a)))
+        edits = [T.Location(u, e.range) for u, es in got.changes.items() for e in es]
+        assert _by_file(edits, tmp_path, lambda r: r.range) == want
+        # a name a file the rename edits already has (c.mat imports common.mat's turbulence): refused
+        with pytest.raises(Exception, match="'turbulence' is already a function"):
+            await client.text_document_rename_async(T.RenameParams(new_name="turbulence", **at(2, 24, a)))
+    finally:
+        client.workspace_did_change_workspace_folders(T.DidChangeWorkspaceFoldersParams(
+            T.WorkspaceFoldersChangeEvent(added=[], removed=[folder])))
+
+
+async def test_the_workspace_scan_is_bounded_and_parses_only_the_files_that_name_the_function(tmp_path,
+                                                                                             monkeypatch):
+    from matc.lsp import features as F, workspace
+    from matc.lsp.index import build_index
+    for k in range(4):
+        (tmp_path / f"f{k}.mat").write_text("")
+    (tmp_path / ".hidden").mkdir()
+    (tmp_path / ".hidden" / "h.mat").write_text("")
+    assert [Path(p).name for p in F.project_files([str(tmp_path)], 3)] == ["f0.mat", "f1.mat", "f2.mat"]
+    text = "fn glow(x) = x\nmaterial m {\n    output color(front: glow(view()))\n}\n"
+    (tmp_path / "main.mat").write_text(text)
+    index = build_index(text, str(tmp_path / "main.mat"))
+    parsed = []
+    monkeypatch.setattr(workspace, "build_index", lambda t, p: parsed.append(p) or build_index(t, p))
+    texts = [(str(tmp_path / "main.mat"), text), (str(tmp_path / "other.mat"), "material o { a = view() }\n"),
+             (str(tmp_path / "glowing.mat"), "material g { glowing = view() }\n"),
+             (str(tmp_path / "uses.mat"), 'import "main.mat"\nmaterial u { output color(front: glow(view())) }\n')]
+    got = list(workspace.uses_elsewhere(index.functions["glow"], index, texts))
+    assert [(Path(p).name, [(s.line, s.col) for s in spans]) for p, _, _, spans in got] == [("uses.mat", [(2, 34)])]
+    assert parsed == [str(tmp_path / "uses.mat")]   # the others do not name glow; this file is not read again
+
+
+def _by_file(locations, root: Path, rng) -> dict:
+    out: dict = {}
+    for loc in locations:
+        name = Path(to_fs_path(loc.uri)).relative_to(root).as_posix()
+        out.setdefault(name, []).append((rng(loc).start.line, rng(loc).start.character))
+    return {k: sorted(v) for k, v in out.items()}
 
 
 async def test_completion(client, workdir):

@@ -22,11 +22,9 @@ from matc.frontend.builtins import (BUILTINS, CANONICAL_WORDS, CONSTANT_NAMES, E
                                     Builtin, Param)
 from matc.frontend.loader import stdlib_dirs
 from matc.ir.fragments import OUTPUT_LABELS, Geometry, Span, Texture
-from matc.lsp.index import BINDING, FUNCTION, IMPORTED, MATERIAL, PARAMETER, Index, Symbol, build_index, contains
+from matc.lsp.index import BINDING, FUNCTION, IMPORTED, MATERIAL, PARAMETER, Index, Symbol, contains
 from matc.passes.lint import BITMAP_LAYERS, GEOMETRY_LAYERS
 
-KEYWORDS = ("material", "fn", "import", "output")
-_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
 
 # --------------------------------------------------------------------------- positions
@@ -169,15 +167,16 @@ def _fmt_triple(v) -> str:
     return "rgb(" + ", ".join(repr(x) for x in v) + ")"
 
 
-def binding_facts(loaded, material: str, name: str) -> list[str]:
-    """What the lowered graph says of a binding: its folded value, the layers
-    and bitmaps it reads."""
+def binding_facts(loaded, material: str, name: str, decl_span: Optional[Span] = None) -> list[str]:
+    """What the lowered graph says of a binding: its folded value or proven
+    range, the fragments it lowers to, the approximations in its expression
+    (``decl_span``: where it is), the layers and bitmaps it reads."""
     from matc.passes.fold import known_constants
     from matc.ir.graph import reachable, successors
     m = next((m for m in getattr(loaded, "materials", ()) if m.name == material), None)
     b = m and next((b for b in m.bindings if b.name == name), None)
-    if b is None or not isinstance(b.fragment, int) or b.fragment not in m.fragments:
-        return []
+    if b is None or not isinstance(b.fragment, int) or b.fragment not in m.fragments or b.fragment in m.failed:
+        return []           # (a failed expression's stand-in is no lowering of it: its errors say why)
     out = []
     value = known_constants(m).get(b.fragment)
     if value is not None:
@@ -186,8 +185,16 @@ def binding_facts(loaded, material: str, name: str) -> list[str]:
         from matc.passes.ranges import range_of
         r = range_of(m.fragments, b.fragment)
         out.append(f"proven range: `{r}` (every bake)" if r.bounded else "proven range: none (unbounded)")
+    succ = successors(m)
+    mine = reachable(succ, [b.fragment])
+    out.append(lowers_to(m, b, mine, succ))
+    fitted = [a for a in m.approximations if a.span is not None and decl_span is not None
+              and a.span.file == decl_span.file and contains(decl_span, a.span.line, a.span.col)]
+    if fitted:
+        out.append("approximated: " + ", ".join(f"`{a.func}()` ≈ ±{a.error_text} ({a.ramps} ramp"
+                                                f"{'s' * (a.ramps != 1)})" for a in fitted))
     layers, bitmaps = [], []
-    for fid in sorted(reachable(successors(m), [b.fragment])):
+    for fid in sorted(mine):
         f = m.fragments.get(fid)
         if isinstance(f, (Geometry, Texture)):
             layers += [x for x in (f.layer_r, f.layer_g, f.layer_b) if isinstance(x, str) and x]
@@ -198,6 +205,22 @@ def binding_facts(loaded, material: str, name: str) -> list[str]:
     if bitmaps:
         out.append("reads bitmaps: " + ", ".join(f"node {x}" for x in dict.fromkeys(bitmaps)))
     return out
+
+
+def lowers_to(m, b, mine: set, succ: dict) -> str:
+    """The fragments a binding's value is made of, by type, and how many of
+    them are its own: not also part of another binding it uses."""
+    from matc.ir.graph import reachable
+    used = [c.fragment for c in m.bindings if c is not b and c.fragment in mine and c.fragment != b.fragment]
+    own = len(mine - reachable(succ, used))
+    kinds: dict = {}
+    for fid in mine:
+        kind = m.fragments[fid].TYPE.name.lower()
+        kinds[kind] = kinds.get(kind, 0) + 1
+    counts = ", ".join(f"{k} ×{n}" if n > 1 else k for k, n in sorted(kinds.items(), key=lambda kv: (-kv[1], kv[0])))
+    n = len(mine)
+    return (f"lowers to {n} fragment{'s' * (n != 1)}" + (f" ({own} of its own)" if own != n else "")
+            + f": {counts}")
 
 
 def hover(index: Index, lines: Lines, line: int, col: int, loaded=None, diagnostics=()) -> Optional[T.Hover]:
@@ -260,7 +283,7 @@ def _hover_text(index, lines, occ, loaded) -> Optional[str]:
     if sym.kind == PARAMETER:
         return f"parameter `{sym.name}` of function `{sym.decl.name}`"
     if sym.kind == BINDING:
-        facts = binding_facts(loaded, sym.scope.name, sym.name) if loaded is not None else []
+        facts = binding_facts(loaded, sym.scope.name, sym.name, sym.decl.span) if loaded is not None else []
         return "\n\n".join([f"```matc\n{_source(sym.decl.span, lines)}\n```",
                             f"binding in material `{sym.scope.name}`", *facts])
     if sym.kind == MATERIAL:
@@ -300,20 +323,26 @@ def definition(index: Index, lines: Lines, line: int, col: int) -> Optional[list
     return [location(occ.symbol.span, index.path, lines)]
 
 
-def references(index: Index, lines: Lines, line: int, col: int, declaration: bool) -> Optional[list[T.Location]]:
+def references(index: Index, lines: Lines, line: int, col: int, declaration: bool,
+               workspace: Callable[[], Iterable[tuple[str, str]]] = lambda: ()) -> Optional[list[T.Location]]:
+    """Every place that names the symbol at the cursor; for a function, in
+    every file of ``workspace()`` (as for rename) that uses it too, and in
+    the file that defines it."""
+    from matc.lsp.workspace import uses_elsewhere
     occ = index.at(line, col)
     if occ is None or occ.symbol is None:
         return None
     sym = occ.symbol
     out = [location(o.span, index.path, lines) for o in index.references(sym)
            if declaration or o.span != sym.span]
-    if declaration and sym.span.file != index.path:
-        out.insert(0, location(sym.span, index.path, lines))
+    if sym.kind != FUNCTION:
+        return out
+    home = os.path.realpath(sym.span.file)
+    for path, text, _, spans in uses_elsewhere(sym, index, itertools.chain(workspace(), from_disk([sym.span.file]))):
+        there, same = Lines(text), os.path.realpath(path) == home
+        out += [T.Location(uri_of(path), there.range(s)) for s in spans
+                if declaration or not (same and (s.line, s.col) == (sym.span.line, sym.span.col))]
     return out
-
-
-def _same_file(a: str, b: str) -> bool:
-    return os.path.realpath(a) == os.path.realpath(b)
 
 
 def _in_stdlib(path: str) -> bool:
@@ -367,26 +396,23 @@ def rename(index: Index, lines: Lines, uri: str, line: int, col: int, new: str,
            workspace: Callable[[], Iterable[tuple[str, str]]] = lambda: ()) -> Optional[T.WorkspaceEdit]:
     """The edits of a rename.  A function is renamed in every file that
     defines or uses it: this one, and the (path, text) pairs ``workspace()``
-    gives (the open documents, then the project's other .mat files)."""
+    gives (the open documents, then the project's other .mat files); a new
+    name that is no name or already means something there is refused
+    (ValueError, matc.lsp.workspace.check_new_name)."""
+    from matc.lsp.workspace import check_new_name, uses_elsewhere
     sym = rename_target(index, line, col)
     if sym is None:
         return None
-    if not _NAME.match(new) or new in KEYWORDS or new in BUILTINS:
-        raise ValueError(f"'{new}' cannot name a {sym.kind}")
-    changes = {uri: [T.TextEdit(lines.range(o.span), new) for o in index.references(sym)]}
     if sym.kind != FUNCTION:
-        return T.WorkspaceEdit(changes=changes)
-    seen = {os.path.realpath(index.path)}
-    for path, text in itertools.chain(workspace(), from_disk([sym.span.file])):
-        if os.path.realpath(path) in seen:
-            continue
-        seen.add(os.path.realpath(path))
-        other = build_index(text, path)
-        spans = [o.span for o in other.occurrences if o.symbol is not None and o.symbol.kind == FUNCTION
-                 and o.symbol.name == sym.name and _same_file(o.symbol.span.file, sym.span.file)]
-        if spans:
-            there = Lines(text)
-            changes[uri_of(path)] = [T.TextEdit(there.range(s), new) for s in spans]
+        check_new_name(sym, index, new)
+        return T.WorkspaceEdit(changes={uri: [T.TextEdit(lines.range(o.span), new) for o in index.references(sym)]})
+    check_new_name(sym, index, new)         # before any other file is read
+    elsewhere = list(uses_elsewhere(sym, index, itertools.chain(workspace(), from_disk([sym.span.file]))))
+    check_new_name(sym, index, new, [other for _, _, other, _ in elsewhere])
+    changes = {uri: [T.TextEdit(lines.range(o.span), new) for o in index.references(sym)]}
+    for path, text, _, spans in elsewhere:
+        there = Lines(text)
+        changes[uri_of(path)] = [T.TextEdit(there.range(s), new) for s in spans]
     return T.WorkspaceEdit(changes=changes)
 
 
