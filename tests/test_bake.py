@@ -100,6 +100,22 @@ def test_displacement_is_one_height_channel(tmp_path):
     assert rgb.shape == (8, 8, 3)
 
 
+@pytest.mark.parametrize("precision, big", [("float32", "3.0e38"), ("float64", "1.7e308")])
+def test_a_height_near_the_largest_value_is_its_mean_not_inf(precision, big):
+    """((R + G) + B) / 3 overflowed to inf where each channel was near the
+    format's maximum: the height is what an unbounded sum gives, bit for bit."""
+    m = mat(f"material h {{\n    output color(front: rgb(1, 1, 1))\n"
+            f"    output displacement(front: rgb({big}, {big}, {big}) * (geometry(\"map_u\") * 0 + 1))\n}}\n")
+    got = bake_array(m, BakeSettings(label="displacement", width=2, height=2, precision=precision))
+    dt = np.dtype(precision).type
+    x = dt(float(big)) * dt(2.0 ** -64)       # the same sum, far from the maximum: scaling by 2^k keeps each rounding
+    assert got.dtype == dt and np.all(got == ((x + x) + x) / dt(3.0) * dt(2.0 ** 64)), got
+    small = bake_array(mat(), BakeSettings(label="displacement", width=4, height=4, precision=precision))
+    rgb = bake_array(mat(MARBLE.replace("output color(front: lit, back: lit)", "output color(front: n * 0.02)")),
+                     BakeSettings(label="color", width=4, height=4, precision=precision))
+    assert np.array_equal(small[..., 0], ((rgb[..., 0] + rgb[..., 1]) + rgb[..., 2]) / dt(3.0))   # the usual bits
+
+
 def test_png_is_8_bit_srgb(tmp_path):
     m = mat("material m { output color(rgb(0.5, 0, 2)) }")
     out = tmp_path / "c.png"

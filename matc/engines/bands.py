@@ -277,9 +277,25 @@ def to_channels(rgb: np.ndarray, settings: BakeSettings) -> np.ndarray:
     """(rows, W, 3) colour -> the file's channels (displacement: one height)."""
     if settings.label != "displacement":
         return rgb
+    return height_of(rgb)[..., None]
+
+
+def height_of(rgb: np.ndarray) -> np.ndarray:
+    """A displacement colour's height: ((R + G) + B) / 3 in the colour's
+    precision, rounded as if the sum had no largest value.  Where the sum
+    overflows and no channel is infinite (each near the format's maximum), it
+    is taken of the channels times 1/4, which is exact there, and the quotient
+    times 4: the same bits as an unbounded exponent gives, not inf."""
+    dt = rgb.dtype.type
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
     with np.errstate(all="ignore"):
-        dt = rgb.dtype.type
-        return ((rgb[..., 0] + rgb[..., 1] + rgb[..., 2]) / dt(3.0))[..., None]
+        total = (r + g) + b
+        h = total / dt(3.0)
+        over = np.isinf(total) & np.isfinite(r) & np.isfinite(g) & np.isfinite(b)
+        if over.any():
+            q = dt(0.25)
+            h = np.where(over, (((r * q) + (g * q)) + (b * q)) / dt(3.0) * dt(4.0), h)
+    return h
 
 
 def _threads() -> int:

@@ -64,10 +64,9 @@ def corner_points(settings: BakeSettings, rows: tuple, context) -> tuple:
 
 
 def height_of(rgb: np.ndarray) -> np.ndarray:
-    """A displacement colour's height, (R + G + B) / 3, as matc.engines.bands's displacement bakes it."""
-    dt = rgb.dtype.type
-    with np.errstate(all="ignore"):
-        return (rgb[..., 0] + rgb[..., 1] + rgb[..., 2]) / dt(3.0)
+    """A displacement colour's height, as matc.engines.bands's displacement bakes it."""
+    from matc.engines.bands import height_of as bands_height_of
+    return bands_height_of(rgb)
 
 
 def normal_from_corners(h: np.ndarray, settings: BakeSettings, options: MapOptions) -> np.ndarray:
