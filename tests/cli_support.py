@@ -72,18 +72,38 @@ def _updated(base: Mapping[str, str], env: Optional[Mapping[str, Optional[str]]]
     return full
 
 
+#: Names tempfile reads once, at its first use (a real process reads them at start-up).
+_TEMP_NAMES = ("TMPDIR", "TEMP", "TMP")
+
+
+def _set_environ(wanted: Mapping[str, str]) -> None:
+    """os.environ made equal to ``wanted``, touching only the names that
+    differ (each change is a putenv: clearing and refilling the whole
+    environment was a third of a short in-process run)."""
+    for k in [k for k in os.environ if k not in wanted]:
+        del os.environ[k]
+    for k, v in wanted.items():
+        if os.environ.get(k) != v:
+            os.environ[k] = v
+
+
 @contextlib.contextmanager
 def _environment(env, cwd):
-    saved_env, saved_cwd = dict(os.environ), os.getcwd()
-    os.environ.clear()
-    os.environ.update(_updated(saved_env, env))
+    """The run's environment and working directory, put back after it; a
+    temporary directory named in ``env`` is the one tempfile uses during the
+    run, as in a process started with it."""
+    import tempfile
+    saved_env, saved_cwd, saved_tempdir = dict(os.environ), os.getcwd(), tempfile.tempdir
+    _set_environ(_updated(saved_env, env))
+    if set(env or ()) & set(_TEMP_NAMES):
+        tempfile.tempdir = None
     os.chdir(cwd or ROOT)
     try:
         yield
     finally:
         os.chdir(saved_cwd)
-        os.environ.clear()
-        os.environ.update(saved_env)
+        _set_environ(saved_env)
+        tempfile.tempdir = saved_tempdir
 
 
 class _Capture(io.BytesIO):

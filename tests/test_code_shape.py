@@ -4,6 +4,7 @@ so that a reader can hold each one in view; see issue 21."""
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 MATC = Path(__file__).resolve().parent.parent / "matc"
@@ -30,7 +31,9 @@ def _shapes(tree: ast.AST, prefix: str = ""):
             yield from _shapes(node, prefix)
 
 
-def _offenders() -> list[tuple[str, str, str, int, int]]:
+# Both tests read the same walk: parsing all of matc/ is most of their time.
+@functools.lru_cache(maxsize=None)
+def _offenders() -> tuple[tuple[str, str, str, int, int], ...]:
     out = []
     for path in sorted(MATC.rglob("*.py")):
         rel = path.relative_to(MATC).as_posix()
@@ -39,7 +42,7 @@ def _offenders() -> list[tuple[str, str, str, int, int]]:
             limit = MAX_CLASS_LINES if kind == "class" else MAX_FUNCTION_LINES
             if lines > limit:
                 out.append((rel, name, kind, line, lines))
-    return out
+    return tuple(out)
 
 
 def test_no_function_or_class_is_too_long():

@@ -97,3 +97,26 @@ def test_each_xdist_worker_has_a_lint_cache_of_its_own(tmp_path):
     chosen = str(tmp_path / "mine")                  # the user's own folder is kept, in every worker
     env.update(MATC_CACHE_DIR=chosen)
     assert _after_conftest(show, env=env) == [chosen]
+
+
+def test_an_in_process_run_uses_the_temporary_directory_its_environment_names(tmp_path, monkeypatch):
+    """TMPDIR given to an in-process run is where tempfile puts things during
+    it, as in a process started with it, and the environment, the working
+    directory and tempfile's choice are put back after it."""
+    import tempfile
+
+    import cli_support
+    before, cwd = dict(os.environ), os.getcwd()
+    chosen = tempfile.gettempdir()
+    (tmp_path / "tmp").mkdir()
+    seen = {}
+
+    def main(argv):
+        seen.update(tempdir=tempfile.gettempdir(), home=os.environ.get("HOME"), cwd=os.getcwd())
+        raise SystemExit(0)
+    import matc.cli
+    monkeypatch.setattr(matc.cli, "main", main)
+    r = cli_support.matc("lint", env={"TMPDIR": str(tmp_path / "tmp"), "HOME": None}, cwd=tmp_path)
+    assert r.returncode == 0
+    assert seen == {"tempdir": str(tmp_path / "tmp"), "home": None, "cwd": str(tmp_path)}
+    assert dict(os.environ) == before and os.getcwd() == cwd and tempfile.gettempdir() == chosen

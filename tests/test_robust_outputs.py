@@ -29,9 +29,9 @@ UGLY = "material   red {output color(front: rgb(1,0,0))}\n"       # fmt would ch
 POSIX = pytest.mark.skipif(os.name != "posix", reason="POSIX file kinds")
 
 
-#: What a process reads once, at start-up (tempfile keeps the first
-#: temporary directory it finds; the streams' encoding is set before main).
-START_UP_ENV = ("TMPDIR", "PYTHONIOENCODING")
+#: What a process reads once, at start-up: the streams' encoding is set
+#: before main.  (TMPDIR is not: cli_support.matc makes tempfile read it again.)
+START_UP_ENV = ("PYTHONIOENCODING",)
 
 
 def matc(*args, cwd, stdout=None, env_extra=None, timeout=None, input=None):
