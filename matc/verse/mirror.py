@@ -66,17 +66,17 @@ class Mirror:
         to a subscribed node, stored at once, without an event or a decode (a
         push's echoes are nearly all its traffic): (where the run ends, how
         many).  None: none at ``at``; read it the general way."""
-        end, count, node_key, node, touched = len(data), 0, None, None, []
+        end, count, head, node, touched = len(data), 0, None, None, []
         inline = self.on_fragment is None
         while at + 7 <= end and data[at] == codec.CMD_FRAGMENT_CREATE:
-            key = data[at + 1:at + 5]
-            if key != node_key:
-                node = self.nodes.get(int.from_bytes(key, "big"))
+            if head is None or not data.startswith(head, at):
+                # another node than the one in hand (head: its command byte and node id)
+                node = self.nodes.get(int.from_bytes(data[at + 1:at + 5], "big"))
                 if node is None or not node.subscribed or node.listing:
                     break
-                node_key, ours, slots, fragments = key, node.ours, node.slots, node.fragments
+                head, ours, slots, fragments = data[at:at + 5], node.ours, node.slots, node.fragments
                 touched.append(node)
-            fid = int.from_bytes(data[at + 5:at + 7], "big")
+            fid = data[at + 5] << 8 | data[at + 6]
             sent = ours.get(fid)
             if inline and sent and len(sent) == 1:
                 raw, frag = sent[0]

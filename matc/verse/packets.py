@@ -6,10 +6,13 @@ does the I/O and calls these.
 """
 from __future__ import annotations
 
+import operator
 import struct
 import time
+from bisect import bisect_left, bisect_right
 from collections import deque
 from dataclasses import dataclass
+from itertools import accumulate, islice
 from typing import Optional
 
 from matc.verse import codec
@@ -21,6 +24,9 @@ LOSSY_FOR = 1.0             # s after the last gap, NAK or timed-out datagram th
 ACK_REPEATS = 3
 MAX_COMMAND = MAX_DATAGRAM - 4 - 15         # room left for the packet id and three ACKs
 U32 = struct.Struct(">I")
+_SMALLEST = 8               # a fragment destroy's bytes; a shorter command is looked at in a second batch
+_ADDRESS, _GEN, _COMMAND = operator.itemgetter(0), operator.itemgetter(1), operator.itemgetter(2)
+_same = operator.eq
 
 
 @dataclass
@@ -65,20 +71,26 @@ class Packets:
         self.send_many((command,))
 
     def send_many(self, commands) -> None:
-        """Queue ``commands`` in order, each encoded once; per command only its
-        address is taken (a fragment's is its first 7 bytes, inline: a push of
-        65,000 fragments passes here 65,000 times)."""
-        gen, generation, append = self._gen, self.generation, self.queue.append
+        """Queue ``commands`` in order, each encoded once.  Whole-list steps
+        (a push of 65,000 fragments passes here with all of them): each
+        command's address (a fragment's is its first 7 bytes), the newest
+        generation of each address and the queue items are made by
+        comprehensions and zip, not a Python loop of dict and deque calls per
+        command."""
+        commands = commands if isinstance(commands, list) else list(commands)
+        if not commands:
+            return
+        if max(map(len, commands)) > MAX_COMMAND:
+            raise ValueError("command too long for a datagram")
         fragment, address = codec.CMD_FRAGMENT_CREATE, codec.address
-        for command in commands:
-            if len(command) > MAX_COMMAND:
-                raise ValueError("command too long for a datagram")
-            gen += 1
-            addr = command[:7] if command[0] == fragment else address(command)
-            if addr is not None:
-                generation[addr] = gen
-            append((addr, gen, command))
-        self._gen = gen
+        addrs = [c[:7] if c[0] == fragment else address(c) for c in commands]
+        gens = range(self._gen + 1, self._gen + 1 + len(commands))
+        self._gen += len(commands)
+        if None in addrs:       # a command every copy of which counts (node_create of a new node)
+            self.generation.update((a, g) for a, g in zip(addrs, gens) if a is not None)
+        else:
+            self.generation.update(zip(addrs, gens))    # a later command to an address wins, as it should
+        self.queue.extend(zip(addrs, gens, commands))
 
     @property
     def lossy(self) -> bool:
@@ -107,7 +119,7 @@ class Packets:
         pid = self.out_id
         self.out_id = (self.out_id + 1) & 0xFFFFFFFF or 1
         if carried:
-            size = sum(len(c) for _, _, c in carried)
+            size = sum(map(len, map(_COMMAND, carried)))
             self.unacked[pid] = _Sent(now, carried, size)
             self.unacked_bytes += size
             self.stats.command_bytes_out += size
@@ -116,21 +128,41 @@ class Packets:
     def _fill(self, body: bytearray) -> list:
         """Move queued commands into ``body`` while they fit in one datagram and
         the window is not full (the last may overshoot it, as the reference's
-        does): the commands carried.  Replaced ones are dropped here."""
-        queue, generation, carried = self.queue, self.generation, []
-        size, window = len(body), WINDOW_BYTES - self.unacked_bytes
-        while queue and size < window:
-            addr, gen, cmd = item = queue[0]
-            if addr is not None and generation.get(addr) != gen:
-                queue.popleft()             # a newer command to the same address replaced it
-                continue
-            if size + len(cmd) > MAX_DATAGRAM - 4:
+        does): the commands carried.  Replaced ones are dropped here.
+
+        A datagram's worth is looked at as one batch (its sizes summed by
+        accumulate, its cut found by bisect, its generations compared by
+        map): the per-command loop is only for a batch with a replaced
+        command in it."""
+        queue, carried = self.queue, []
+        room = MAX_DATAGRAM - 4 - len(body)
+        window = WINDOW_BYTES - self.unacked_bytes - len(body)
+        while queue and window > 0 and room > 0:
+            # a look of what fits if the rest are as long as the first (a push's are), a few more
+            batch = list(islice(queue, 0, room // max(len(queue[0][2]), _SMALLEST) + 4))
+            sizes = list(accumulate(map(len, map(_COMMAND, batch))))
+            # as many as fit in the room, and no more once the window is reached
+            k = min(bisect_right(sizes, room), bisect_left(sizes, window) + 1)
+            if k == 0:
                 break
-            queue.popleft()
-            size += len(cmd)
-            carried.append(item)
-        body += b"".join(c for _, _, c in carried)
+            batch = batch[:k]
+            generation = self.generation.get
+            if all(map(_same, map(generation, map(_ADDRESS, batch)), map(_GEN, batch))) or \
+                    None in map(_ADDRESS, batch) and self._all_current(batch):
+                for _ in range(k):
+                    queue.popleft()
+                carried += batch
+                room -= sizes[k - 1]
+                window -= sizes[k - 1]
+                continue
+            # one or more of the batch were replaced: drop those, and look again
+            kept = [item for item in [queue.popleft() for _ in range(k)] if self._current(item[0], item[1])]
+            queue.extendleft(reversed(kept))
+        body += b"".join(map(_COMMAND, carried))
         return carried
+
+    def _all_current(self, batch) -> bool:
+        return all(self._current(a, g) for a, g, _ in batch)
 
     def _due_naks(self, now: float) -> list[int]:
         return [p for p, (t, _) in self.naks.items() if t <= now]

@@ -225,14 +225,20 @@ class Session(Mirror):
 
     def send_fragments(self, node: MaterialNode, items) -> None:
         """send_fragment of each (frag id, command or None, fragment), queued at once."""
-        ours, commands = node.ours, []
-        for frag_id, command, fragment in items:
-            sent = ours.get(frag_id)
-            if sent:
-                sent.append((command, fragment))
-            else:
-                ours[frag_id] = [(command, fragment)]
-            commands.append(command if command is not None else codec.fragment_destroy(node.node_id, frag_id))
+        items = items if isinstance(items, list) else list(items)
+        fids = [f for f, _, _ in items]
+        commands = [c if c is not None else codec.fragment_destroy(node.node_id, f) for f, c, _ in items]
+        ours = node.ours
+        if not any(map(ours.get, fids)) and len(set(fids)) == len(fids):
+            # nothing of these ids in flight (a push): one (command, fragment) each, set in one update
+            ours.update(zip(fids, [[(c, frag)] for _, c, frag in items]))
+        else:
+            for frag_id, command, fragment in items:
+                sent = ours.get(frag_id)
+                if sent:
+                    sent.append((command, fragment))
+                else:
+                    ours[frag_id] = [(command, fragment)]
         self.transport.send_many(commands)
 
     def read_back(self, nodes: list, agreed: Callable[[], bool], limit: Optional[float] = None) -> None:

@@ -12,7 +12,9 @@ left over is destroyed.
 """
 from __future__ import annotations
 
+import gc
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Optional
 
@@ -79,8 +81,10 @@ def place(material: Material, node_id: int, held: dict, previous: Optional[Layou
 
 def differences(layout: Layout, held: dict) -> tuple[list[int], list[int]]:
     """(ids to create, ids to destroy) to make ``held`` into the layout."""
-    create = sorted(f for f, cmd in layout.slots.items() if held.get(f) != cmd)
-    destroy = sorted(f for f in held if f not in layout.slots)
+    if not held:                    # a fresh node: everything, and no look-up per fragment
+        return sorted(layout.slots), []
+    create = sorted([f for f, cmd in layout.slots.items() if held.get(f) != cmd])
+    destroy = sorted([f for f in held if f not in layout.slots])
     return create, destroy
 
 
@@ -100,6 +104,30 @@ def push(session: Session, node: MaterialNode, layout: Layout, *, verify: bool =
 
 
 def push_all(session: Session, work: list, *, verify: bool = True, limit: Optional[float] = None) -> list[Pushed]:
+    """_push_all without the cyclic garbage collector's passes (see _no_gc_passes)."""
+    with _no_gc_passes():
+        return _push_all(session, work, verify=verify, limit=limit)
+
+
+@contextmanager
+def _no_gc_passes():
+    """The cyclic collector paused while a push runs, and put back as it was.
+    A push makes a few short-lived containers per fragment (queue items, the
+    per-id records of what is in flight), all freed by reference counting;
+    but every 700 of them start a collection, and the older generations'
+    walk the whole heap, the material's 65,000 fragments with it: 116 of the
+    138 ms that recording 65,000 fragments as sent took (matc/verse/session.py
+    send_fragments, measured with and without)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
+def _push_all(session: Session, work: list, *, verify: bool = True, limit: Optional[float] = None) -> list[Pushed]:
     """For each (node, layout): send what the node lacks until the server's
     echo holds exactly ``layout.slots``; with ``verify``, prove it with a
     fresh subscription (the server sends all the node holds).  E943 when a
@@ -112,7 +140,9 @@ def push_all(session: Session, work: list, *, verify: bool = True, limit: Option
     todo = list(work)
     done_at = {}
     for node, layout in work:
-        node.expect = {f: (layout.slots[f], layout.fragments[f]) for f in layout.slots}
+        # (bytes, Fragment) by id, made by zip and map (65,000 fragments: no loop in Python)
+        node.expect = dict(zip(layout.slots, zip(layout.slots.values(), map(layout.fragments.__getitem__,
+                                                                               layout.slots))))
     while todo and rounds < MAX_ROUNDS:
         rounds += 1
         for node, layout in todo:
