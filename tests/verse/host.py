@@ -56,6 +56,8 @@ API: tests/verse/README.md.
 from __future__ import annotations
 
 import collections
+import itertools
+import operator
 import select
 import socket
 import threading
@@ -527,6 +529,11 @@ class VerseHost:
         urgent = False
         while r.left() > 0:
             start = r.pos
+            if plain[start] == codec.M_FRAGMENT:
+                r.pos = self._fragment_run(plain, start)
+                if r.pos != start:
+                    urgent = True
+                    continue
             cmd = r.u8()
             try:
                 if cmd in (codec.ACK, codec.NAK):
@@ -676,6 +683,41 @@ class VerseHost:
                 self._queue(self._sessions.get(addr), codec.fragment_command(nid, frag_id, ftype, body))
         return frag_id
 
+    def _fragment_run(self, plain: bytes, pos: int) -> int:
+        """The m_fragment_creates from ``plain[pos]`` on that need none of the
+        slot rule's exceptions, stored and relayed in one loop (a push's are
+        nearly all such): one node, a type of fixed size (relayed as it came:
+        re-packing changes nothing), an id inside the table or the 32 slots it
+        grows by.  Where the run ends: the next command goes the general way
+        (_command), as does the first that is none of these."""
+        end, node, relays = len(plain), None, []
+        head, sizes, frag_type = codec.FRAGMENT_HEAD, codec.FIXED_SIZES, Fragment
+        while pos + 8 <= end and plain[pos] == codec.M_FRAGMENT:
+            nid, fid, ftype = head.unpack_from(plain, pos + 1)
+            size = sizes.get(ftype)
+            if size is None or pos + 8 + size > end:
+                break
+            if node is None:
+                node = self._nodes.get(nid)
+                if node is None or node.type != codec.MATERIAL:
+                    return pos
+                frags = node.frags
+            elif nid != node.id:
+                break
+            if fid >= len(frags) + 32 or fid == 0xFFFF:
+                break                       # renumbered, or the reference's overflow: _fragment_create says which
+            if fid >= len(frags):
+                frags.extend([None] * 32)
+            command = plain[pos:pos + 8 + size]
+            frags[fid] = frag_type(ftype, command[8:])
+            relays.append(command)
+            pos += 8 + size
+        if relays:
+            self.received["m_fragment_create"] += len(relays)
+            for addr in list(node.subscribers):
+                self._queue_many(self._sessions.get(addr), relays)
+        return pos
+
     def _fragment_destroy(self, nid: int, frag_id: int) -> None:
         node = self._nodes.get(nid)
         if node is None or node.type != codec.MATERIAL or frag_id >= len(node.frags) or node.frags[frag_id] is None:
@@ -692,6 +734,16 @@ class VerseHost:
         address = ("alone", s.seq) if alone else codec.address_of(command)
         s.latest[address] = s.seq
         s.queue.append((s.seq, command, alone, address))      # the address taken once, not at every look
+
+    def _queue_many(self, s: Optional[Session], commands: list) -> None:
+        """_queue of each of ``commands`` (none alone), in whole-list steps."""
+        if s is None or s.stage != "connected":
+            return
+        seqs = range(s.seq + 1, s.seq + 1 + len(commands))
+        s.seq += len(commands)
+        addresses = [c[:7] for c in commands]          # codec.address_of of an m_fragment_create
+        s.latest.update(zip(addresses, seqs))
+        s.queue.extend(zip(seqs, commands, itertools.repeat(False), addresses))
 
     def _stale(self, s: Session, item) -> bool:
         return s.latest.get(item[3]) != item[0]
@@ -772,7 +824,7 @@ class VerseHost:
         self._sendto(datagram, s.addr)
         s.last_datagram, s.last_sent = datagram, now
         if items:
-            size = sum(len(item[1]) for item in items)
+            size = sum(map(len, map(operator.itemgetter(1), items)))
             s.unacked[pid] = (now, items, size)
             s.unacked_bytes += size
 
