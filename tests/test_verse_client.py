@@ -233,6 +233,28 @@ def test_push_creates_the_node_and_reads_it_back(verse_host, tmp_path):
     assert again["node_id"] == one["node_id"] and not again["created"] and again["commands"] == 0
 
 
+def test_a_re_push_reads_each_node_once_and_mends_what_another_client_changed(verse_host, tmp_path):
+    # The listing's subscription (which learns the name) holds the node's fragments already:
+    # no second subscription to read the node, and none to read it back when nothing was sent.
+    f = tmp_path / "m.mat"
+    f.write_text(ONE % "0.1")
+    assert matc("push", f, "--server", verse_host.server, env=CREDS).returncode == 0
+    subscribed = verse_host.received["node_subscribe"]
+    r = matc("push", f, "--server", verse_host.server, "-f", "json", env=CREDS, text=True)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["materials"][0]["commands"] == 0
+    assert verse_host.received["node_subscribe"] - subscribed == 1
+    # another client's edit is in what the listing kept: the re-push sends it back and reads back
+    fid = next(i for i, (t, _) in verse_host.material_nodes()["m"].items() if t == 0)
+    verse_host.edit_fields("m", fid, red=0.9)
+    subscribed = verse_host.received["node_subscribe"]
+    r = matc("push", f, "--server", verse_host.server, "-f", "json", env=CREDS, text=True)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["materials"][0]["commands"] >= 1
+    assert [v["red"] for t, v in verse_host.material_nodes()["m"].values() if t == 0] == [0.1]
+    assert verse_host.received["node_subscribe"] - subscribed == 2      # the listing, and the read-back
+
+
 @pytest.mark.slow
 def test_push_of_the_stdlib_through_a_lossy_proxy_converges(verse_host, lossy_proxy):
     r = matc("push", *STDLIB, "--server", lossy_proxy.server, "-f", "json", "--timeout", "10", env=CREDS, text=True)
@@ -388,6 +410,9 @@ def test_hostile_server_data_is_a_diagnostic(verse_host, mode, tmp_path):
     assert "internal error" not in r.stderr and "Traceback" not in r.stderr
     assert r.returncode in (0, 1, 2)
     assert "[W942]" in r.stderr or "[E2" in r.stderr, r.stderr
+    # each once: the node is read once (its listing's subscription), not listed and then pulled
+    found = [line for line in r.stderr.splitlines() if "[W942]" in line or "[E" in line]
+    assert len(found) == len(set(found)), r.stderr
     # a place a person can use: the node and fragment, never HOST:PORT:1:COL of a datagram
     assert f"verse://{verse_host.server}/node/evil/fragment/" in r.stderr, r.stderr
     assert f"\n{verse_host.server}:1:" not in "\n" + r.stderr, r.stderr

@@ -47,7 +47,8 @@ def command(server, timeout, node_names, pull_all, out_dir, color):
                 raise no_such_node(server, name)
             wanted.append(by_name[name])
         for node in wanted:
-            session.subscribe(node)
+            session.subscribe(node)         # a listed node: what the listing kept, read once
+        session.release(wanted)
         session.wait(session.settled, "reading the nodes")
         diags += session.diagnostics
         texts, taken = [], set()

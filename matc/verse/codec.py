@@ -141,6 +141,16 @@ class FragmentSet:
     raw: bytes
 
 
+@dataclass(slots=True)
+class Listed:
+    """An m_fragment_create or destroy for a node whose fragments the caller
+    steps over for now (``skip``): its bytes, not read; the caller may read
+    them later (matc.verse.session: a node subscribed to learn its name)."""
+    node_id: int
+    frag_id: int
+    raw: bytes
+
+
 @dataclass(frozen=True)
 class Taken:
     """``count`` echoes the caller of read_body stored in place (``taken``):
@@ -161,7 +171,7 @@ class Ignored:
     cmd: int
 
 
-Event = Union[Ack, Nak, NodeCreated, NodeDestroyed, NodeNamed, FragmentSet, Taken, Terminated, Ignored]
+Event = Union[Ack, Nak, NodeCreated, NodeDestroyed, NodeNamed, FragmentSet, Listed, Taken, Terminated, Ignored]
 
 
 class _Short(Exception):
@@ -246,7 +256,8 @@ def read_body(data: bytes, *, source: str = "server", start: int = 4,
     of exactly those bytes is taken as that fragment without decoding again
     (they were encoded from a checked graph), anything else is read with the
     reader's checks.  ``skip(node_id)``: true for a node whose fragments the
-    caller does not keep; they are stepped over, not decoded.  ``taken(data,
+    caller does not read now; they are stepped over, not decoded (a Listed
+    event each, with the bytes).  ``taken(data,
     at)``: the caller takes the run of m_fragment_creates from ``at`` itself
     (echoes it recognises) and says (where the run ends, how many), or None
     when it takes none; asked only until the first event other than an ACK
@@ -275,11 +286,7 @@ def read_body(data: bytes, *, source: str = "server", start: int = 4,
                 if known is not None:
                     ev = _echo(b, data, at, known)
                 if ev is None and skip is not None and end >= at + 5 and skip(_U32.unpack_from(data, at + 1)[0]):
-                    n = fragment_command_length(data, at)
-                    if n is None:
-                        raise _Short()
-                    b.pos = at + n
-                    ev = Ignored(cmd)
+                    ev = _listed(b, data, at)
             if ev is None:
                 ev = _read_command(b, cmd, data, at, source, diags, names)
         except _Short:
@@ -297,6 +304,15 @@ def read_body(data: bytes, *, source: str = "server", start: int = 4,
     if took:
         events.append(Taken(took))
     return events, diags
+
+
+def _listed(b: _Body, data: bytes, at: int) -> Listed:
+    """The m_fragment command at ``data[at]`` stepped over, its bytes kept unread."""
+    n = fragment_command_length(data, at)
+    if n is None:
+        raise _Short()
+    b.pos = at + n
+    return Listed(_U32.unpack_from(data, at + 1)[0], _U16.unpack_from(data, at + 5)[0], bytes(data[at:at + n]))
 
 
 def _echo(b: _Body, data: bytes, at: int, known) -> Optional[Event]:

@@ -21,7 +21,9 @@ class MaterialNode:
     owner: int
     name: Optional[str] = None
     subscribed: bool = False
-    listing: bool = False            # subscribed only to learn the name
+    listing: bool = False            # subscribed to learn the name: fragments kept unread in ``listed``
+    listed: dict = field(default_factory=dict)        # frag id -> the command's bytes, not yet read (listing)
+    fresh: bool = False              # the mirror is a subscription's answer, and nothing was sent since
     slots: dict = field(default_factory=dict)         # frag id -> the command's bytes, as received
     fragments: dict = field(default_factory=dict)     # frag id -> Fragment
     ours: dict = field(default_factory=dict)          # frag id -> [(bytes or None, Fragment)] sent, not yet echoed

@@ -84,6 +84,10 @@ class Session(Mirror):
     def _apply(self, ev) -> None:
         if isinstance(ev, codec.FragmentSet):         # most of what arrives, so asked first
             self._fragment(ev)
+        elif isinstance(ev, codec.Listed):
+            node = self.nodes.get(ev.node_id)
+            if node is not None and node.listing:
+                node.listed[ev.frag_id] = ev.raw       # a destroy too: read in order when adopted
         elif isinstance(ev, codec.NodeCreated):
             if ev.node_type != NODE_TYPE_MATERIAL or ev.node_id in self.nodes:
                 return
@@ -129,15 +133,20 @@ class Session(Mirror):
     # ------------------------------------------------------------------ nodes
 
     def index(self) -> dict[int, MaterialNode]:
-        """Every material node on the server, named (subscribes to each to learn its name)."""
+        """Every material node on the server, named.  A node's name comes only
+        to a subscriber, after its fragments (vs_node_head.c), so each node is
+        subscribed to ("listing"): its fragments are kept unread, and
+        :meth:`subscribe` of a listed node reads them instead of asking the
+        server for all of them again; :meth:`release` ends the listing of the
+        nodes not wanted."""
         if not self.indexed:
             self.transport.send(codec.node_index_subscribe((NODE_TYPE_MATERIAL,)))
             self.indexed = True
             self.wait(self.settled, "listing the material nodes")
         for node in self.nodes.values():
             if node.name is None and not node.subscribed:
-                self.subscribe(node)
-                node.listing = True
+                node.subscribed, node.listing, node.listed = True, True, {}
+                self.transport.send(codec.node_subscribe(node.node_id))
         deadline = time.monotonic() + self.timeout
         while any(n.name is None for n in self.nodes.values()):
             self.pump(0.01)
@@ -148,11 +157,15 @@ class Session(Mirror):
             peer = self.transport.peer_text
             self.diagnostics.append(codec.bad_data(peer, "the material node sent no name; left out",
                                                    codec.node_place(peer, node_id)))
-            del self.nodes[node_id]
-        for node in self.nodes.values():
-            if node.listing:
-                self.unsubscribe(node)       # the name is all a listing needs
+            self.unsubscribe(self.nodes.pop(node_id))
         return self.nodes
+
+    def release(self, keep) -> None:
+        """Unsubscribe the listed nodes not in ``keep`` (their fragments unread)."""
+        kept = {id(n) for n in keep}
+        for node in self.nodes.values():
+            if node.listing and id(node) not in kept:
+                self.unsubscribe(node)
 
     def find(self, name: str) -> Optional[MaterialNode]:
         """The material node called ``name`` (the lowest id when several are)."""
@@ -162,11 +175,29 @@ class Session(Mirror):
         return None
 
     def subscribe(self, node: MaterialNode) -> None:
-        node.subscribed, node.listing = True, False
+        """Subscribe to ``node``; one subscribed while listing reads the
+        fragments the listing kept (the server sent all it holds then)."""
+        if node.listing:
+            self._adopt(node)
+            return
+        node.subscribed, node.listing, node.fresh = True, False, not node.slots
         self.transport.send(codec.node_subscribe(node.node_id))
 
+    def _adopt(self, node: MaterialNode) -> None:
+        """The listed fragments of ``node`` read into its mirror (for each id
+        the last command that came: a destroy after a create leaves none),
+        each with the reader's checks, as though they arrived now."""
+        listed, node.listed, node.listing = node.listed, {}, False
+        node.fresh = True
+        for raw in listed.values():
+            events, diags = codec.read_body(b"\0\0\0\0" + raw, source=self.transport.peer_text,
+                                            names=self._name_of)
+            self.diagnostics.extend(diags)
+            for ev in events:
+                self._apply(ev)
+
     def unsubscribe(self, node: MaterialNode) -> None:
-        node.subscribed, node.listing = False, False
+        node.subscribed, node.listing, node.listed = False, False, {}
         self.transport.send(codec.node_subscribe(node.node_id, on=False))
 
     def create(self, names: list[str]) -> list[MaterialNode]:
@@ -206,8 +237,9 @@ class Session(Mirror):
         for node in self.create(missing) if missing else []:
             found[node.name] = node
         for node in found.values():
-            if not node.subscribed:
+            if not node.subscribed or node.listing:
                 self.subscribe(node)
+        self.release(found.values())
         self.wait(self.settled, "reading the nodes")
         return found, missing
 
@@ -226,6 +258,8 @@ class Session(Mirror):
     def send_fragments(self, node: MaterialNode, items) -> None:
         """send_fragment of each (frag id, command or None, fragment), queued at once."""
         items = items if isinstance(items, list) else list(items)
+        if items:
+            node.fresh = False
         fids = [f for f, _, _ in items]
         commands = [c if c is not None else codec.fragment_destroy(node.node_id, f) for f, c, _ in items]
         ours = node.ours

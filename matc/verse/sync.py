@@ -149,8 +149,12 @@ def _push_all(session: Session, work: list, *, verify: bool = True, limit: Optio
             sent[id(node)] += _send_round(session, node, layout)
         _settle(session, todo, limit)
         if verify:
-            agreed = [(n, lay) for n, lay in todo if n.slots == lay.slots]
-            session.read_back([n for n, _ in agreed], lambda: all(n.slots == lay.slots for n, lay in agreed), limit)
+            # A node sent nothing since a subscription's answer agreed (a re-push of what the
+            # server holds) is proven already: the answer was the read-back.
+            agreed = [(n, lay) for n, lay in todo if n.slots == lay.slots and not n.fresh]
+            if agreed:
+                session.read_back([n for n, _ in agreed], lambda: all(n.slots == lay.slots for n, lay in agreed),
+                                  limit)
         now = time.monotonic()
         for node, layout in todo:
             if node.slots == layout.slots:
