@@ -118,6 +118,8 @@ def test_a_first_data_datagram_of_id_3_is_no_loss_but_a_later_gap_is():
         t.key = bytes(64)
         t._receive((3).to_bytes(4, "big") + codec.node_subscribe(5))     # the reference server starts at 3
         assert not t.lossy and 2 in t.naks                               # asked for, harmlessly
+        t._control_into(bytearray(), time.monotonic())
+        assert 2 not in t.naks          # once: asked again, it held up the first wait for silence 0.3 s
         t._receive((5).to_bytes(4, "big") + codec.node_subscribe(5))
         assert t.lossy and 4 in t.naks and t.stats.gaps_in == 1
         t.lossy_until -= packets.LOSSY_FOR          # a second on without another loss

@@ -200,11 +200,14 @@ class Packets:
         self.seen_data = True
         for missing in range(self.in_expected, pid):
             # The reference server's first data datagram is id 3, not 2: a
-            # NAK for an id never sent is ignored, so ask, but it is no loss.
-            if not (first and missing == 2):
+            # NAK for an id never sent is ignored, so ask once, but it is no
+            # loss (asked three times, 0.15 s apart, it held every first wait
+            # for silence, settled(), 0.3 s: the listing of a re-push's nodes).
+            never_sent = first and missing == 2
+            if not never_sent:
                 self.stats.gaps_in += 1
                 self._lost(now)
-            self.naks[missing] = (now, 3)
+            self.naks[missing] = (now, 1 if never_sent else 3)
         self.in_expected = pid + 1
         self.naks.pop(pid, None)
 

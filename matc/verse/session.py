@@ -110,6 +110,10 @@ class Session(Mirror):
     def wait(self, done: Callable[[], bool], what: str, limit: Optional[float] = None) -> None:
         """Pump until ``done()``; E940 naming ``what`` after ``limit`` s (the timeout)."""
         deadline = time.monotonic() + (self.timeout if limit is None else limit)
+        # what has arrived is read before the first look: settled() judges the
+        # silence by the last datagram read, and a caller busy for a while
+        # (reading a listing's fragments) has left datagrams unread
+        self.pump(0)
         while not done():
             if time.monotonic() > deadline:
                 raise fail("E940", f"Verse server {self.transport.peer_text}: no answer while {what} "
