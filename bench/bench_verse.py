@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import signal
 import statistics
 import subprocess
@@ -165,7 +166,7 @@ def watch_latency(saves: int = 20) -> None:
     with VerseHost() as h, tempfile.TemporaryDirectory() as d:
         f = Path(d) / "edit.mat"
         f.write_text(ONE % 0.1)
-        w = subprocess.Popen([sys.executable, "-m", "matc", "watch", str(f), "--server", h.server], env=env,
+        w = subprocess.Popen([sys.executable, "-m", "matc", "watch", "-v", str(f), "--server", h.server], env=env,
                              stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         try:
             def red(host):
@@ -185,11 +186,20 @@ def watch_latency(saves: int = 20) -> None:
         finally:
             w.send_signal(signal.SIGINT)
             try:
-                w.wait(10)
+                err = w.communicate(timeout=10)[1]
             except subprocess.TimeoutExpired:
                 w.kill()
+                err = ""
     print(f"matc watch, save -> host holds it: median {statistics.median(lat) * 1000:.1f} ms, "
           f"max {max(lat) * 1000:.1f} ms of {saves} saves (change notification, recompile, send, echo)")
+    # watch -v: from the save seen to the echo, and the CPU that took (the rest is waiting for a core)
+    seen = [(float(a), float(b)) for a, b in re.findall(r"echo after ([\d.]+) ms \(([\d.]+) ms of CPU\)", err)]
+    if seen:
+        worst = max(seen)
+        print(f"  save seen -> echo (watch -v): median {statistics.median(a for a, _ in seen):.1f} ms, max "
+              f"{worst[0]:.1f} ms ({worst[1]:.1f} ms of it CPU); CPU per save max {max(b for _, b in seen):.1f} ms; "
+              f"load average {os.getloadavg()[0] if hasattr(os, 'getloadavg') else float('nan'):.1f} on "
+              f"{os.cpu_count()} cores")
 
 
 def main() -> None:

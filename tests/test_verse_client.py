@@ -476,6 +476,7 @@ def test_watch_sends_one_command_per_constant_edit_and_stops_on_sigterm(verse_ho
             p.kill()
     assert p.returncode == 128 + signal.SIGTERM, err
     assert "1 command (1 m_fragment_create" in err
+    assert " ms of CPU)" in err             # -v: beside the echo time, the part of it that was work
     assert "the server keeps m as it was" in err
     assert "[W944]" in err
     assert verse_host.wait_until(lambda h: h.received["connect_terminate"] >= 1, timeout=5)

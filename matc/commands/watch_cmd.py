@@ -145,6 +145,7 @@ class _Watcher:
     def _saved(self, seen: float) -> None:
         from matc.verse import sync
         from matc.verse.transport import VerseError
+        cpu = time.process_time()
         program, diags = compile_materials([self.file], self.color)
         if program is None:
             names = ", ".join(self.materials)
@@ -176,7 +177,9 @@ class _Watcher:
                 self._reconnect(e)
                 continue
             if self.verbose:
-                echo = f"echo after {(agreed - seen) * 1000:.1f} ms" if agreed else "no echo yet"
+                # the CPU time beside the wall time: on a loaded machine the gap is time spent waiting for a core
+                echo = (f"echo after {(agreed - seen) * 1000:.1f} ms ({(time.process_time() - cpu) * 1000:.1f} ms "
+                        "of CPU)" if agreed else "no echo yet")
                 self.say(f"{name}: save sent {len(create) + len(destroy)} command"
                          f"{'s' if len(create) + len(destroy) != 1 else ''} ({len(create)} m_fragment_create, "
                          f"{len(destroy)} m_fragment_destroy), {echo}")
