@@ -262,21 +262,31 @@ class Session(Mirror):
     def send_fragments(self, node: MaterialNode, items) -> None:
         """send_fragment of each (frag id, command or None, fragment), queued at once."""
         items = items if isinstance(items, list) else list(items)
-        if items:
-            node.fresh = False
-        fids = [f for f, _, _ in items]
         commands = [c if c is not None else codec.fragment_destroy(node.node_id, f) for f, c, _ in items]
+        self.send_creates(node, [f for f, _, _ in items], commands, [frag for _, _, frag in items],
+                          destroys=any(c is None for _, c, _ in items))
+
+    def send_creates(self, node: MaterialNode, fids: list, commands: list, fragments: list,
+                     destroys: bool = True) -> None:
+        """Queue ``commands`` (m_fragment_create bytes of ``fragments``, or
+        destroys where the fragment is None) for ``fids`` of ``node``, in
+        whole-list steps where nothing of these ids is in flight (a push);
+        ``destroys``: False where the caller knows there is none."""
+        if not fids:
+            return
+        node.fresh = False
         ours = node.ours
-        if not any(map(ours.get, fids)) and len(set(fids)) == len(fids):
-            # nothing of these ids in flight (a push): one (command, fragment) each, set in one update
-            ours.update(zip(fids, [[(c, frag)] for _, c, frag in items]))
+        if not destroys and not any(map(ours.get, fids)) and len(set(fids)) == len(fids):
+            # one (command, fragment) each, set in one update
+            ours.update(zip(fids, [[pair] for pair in zip(commands, fragments)]))
         else:
-            for frag_id, command, fragment in items:
+            for frag_id, command, fragment in zip(fids, commands, fragments):
+                record = (None if command[7] > 15 else command, fragment)     # type > 15: a destroy
                 sent = ours.get(frag_id)
                 if sent:
-                    sent.append((command, fragment))
+                    sent.append(record)
                 else:
-                    ours[frag_id] = [(command, fragment)]
+                    ours[frag_id] = [record]
         self.transport.send_many(commands)
 
     def read_back(self, nodes: list, agreed: Callable[[], bool], limit: Optional[float] = None) -> None:

@@ -192,7 +192,8 @@ def _send_round(session: Session, node: MaterialNode, layout: Layout) -> int:
                 below = _in_place_below(node)
                 stop = next((k for k in range(i + 1, stop) if create[k] >= below), stop)
         take = create[i:stop]
-        session.send_fragments(node, [(f, layout.slots[f], layout.fragments[f]) for f in take])
+        session.send_creates(node, take, list(map(layout.slots.__getitem__, take)),
+                             list(map(layout.fragments.__getitem__, take)), destroys=False)
         i += len(take)
         while len(t.queue) >= CHUNK:        # what the window holds back: wait for ACKs, not a sleep
             session.pump(0.01)
