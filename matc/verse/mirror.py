@@ -21,7 +21,9 @@ class MaterialNode:
     owner: int
     name: Optional[str] = None
     subscribed: bool = False
-    listing: bool = False            # subscribed only to learn the name
+    listing: bool = False            # subscribed to learn the name: fragments kept unread in ``listed``
+    listed: dict = field(default_factory=dict)        # frag id -> the command's bytes, not yet read (listing)
+    fresh: bool = False              # the mirror is a subscription's answer, and nothing was sent since
     slots: dict = field(default_factory=dict)         # frag id -> the command's bytes, as received
     fragments: dict = field(default_factory=dict)     # frag id -> Fragment
     ours: dict = field(default_factory=dict)          # frag id -> [(bytes or None, Fragment)] sent, not yet echoed
@@ -66,17 +68,17 @@ class Mirror:
         to a subscribed node, stored at once, without an event or a decode (a
         push's echoes are nearly all its traffic): (where the run ends, how
         many).  None: none at ``at``; read it the general way."""
-        end, count, node_key, node, touched = len(data), 0, None, None, []
+        end, count, head, node, touched = len(data), 0, None, None, []
         inline = self.on_fragment is None
         while at + 7 <= end and data[at] == codec.CMD_FRAGMENT_CREATE:
-            key = data[at + 1:at + 5]
-            if key != node_key:
-                node = self.nodes.get(int.from_bytes(key, "big"))
+            if head is None or not data.startswith(head, at):
+                # another node than the one in hand (head: its command byte and node id)
+                node = self.nodes.get(int.from_bytes(data[at + 1:at + 5], "big"))
                 if node is None or not node.subscribed or node.listing:
                     break
-                node_key, ours, slots, fragments = key, node.ours, node.slots, node.fragments
+                head, ours, slots, fragments = data[at:at + 5], node.ours, node.slots, node.fragments
                 touched.append(node)
-            fid = int.from_bytes(data[at + 5:at + 7], "big")
+            fid = data[at + 5] << 8 | data[at + 6]
             sent = ours.get(fid)
             if inline and sent and len(sent) == 1:
                 raw, frag = sent[0]
