@@ -34,18 +34,22 @@ def _layer_context(program: Program) -> BakeContext:
     return BakeContext(layers={**{n: "position" for n in names}, **DEFAULT_LAYERS})
 
 
-def wgsl_sources(program: Program) -> list[str]:
+def wgsl_results(program: Program) -> list:
     """The functions form, and each output side's complete shaders."""
     ctx = _layer_context(program)
     res = emit_wgsl(program)
-    out = [res.source]
+    out = [res]
     for f in res.interface["functions"]:
         for form in FORMS[1:]:
             if form == "fragment" and f["side"] == "back":
                 continue        # the fragment form draws both sides of the output
             out.append(emit_wgsl(program, form=form, material=f["material"], output=f["output"], side=f["side"],
-                                 context=ctx).source)
+                                 context=ctx))
     return out
+
+
+def wgsl_sources(program: Program) -> list[str]:
+    return [res.source for res in wgsl_results(program)]
 
 
 @pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
@@ -107,6 +111,34 @@ def test_the_scene_struct_always_holds_the_exact_zero_first():
     assert (first["name"], first["offset"], first["value"]) == ("matc_exact_zero", 0, 0)
     # storage, not uniform: lavapipe inlined a uniform zero and undid matc_exact (1 - (1 - x) became x)
     assert "var<storage, read> matc_scene: MatcScene;" in res.source
+
+
+def _schema_errors(interface) -> list[str]:
+    import jsonschema
+    from matc.backends.wgsl import INTERFACE_SCHEMA
+    jsonschema.Draft202012Validator.check_schema(INTERFACE_SCHEMA)
+    v = jsonschema.Draft202012Validator(INTERFACE_SCHEMA)
+    return [f"{'/'.join(map(str, e.absolute_path))}: {e.message}"
+            for e in v.iter_errors(json.loads(json.dumps(interface)))]
+
+
+def test_interfaces_follow_their_schema():
+    """Every stdlib material's interface in every form (bitmaps' textures
+    included) follows INTERFACE_SCHEMA, and the schema is not vacuous."""
+    forms_seen, textures_seen = set(), 0
+    for path in STDLIB:
+        for res in wgsl_results(_program(path)):
+            errors = _schema_errors(res.interface)
+            assert not errors, (path.name, res.interface["form"], errors[:5])
+            forms_seen.add(res.interface["form"])
+            textures_seen += len(res.interface["textures"])
+    assert forms_seen == set(FORMS) and textures_seen > 0
+    itf = emit_wgsl(_program(ROOT / "matc" / "data" / "stdlib_materials" / "wood.mat"), form="compute",
+                    material="wood").interface
+    broken = [dict(itf, extra=1), dict(itf, form="points"), {k: v for k, v in itf.items() if k != "compute"},
+              dict(itf, scene=dict(itf["scene"], members=itf["scene"]["members"][1:]))]
+    for bad in broken:
+        assert _schema_errors(bad), bad.keys()
 
 
 def test_products_go_through_matc_exact():
