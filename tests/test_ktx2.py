@@ -178,10 +178,11 @@ def _basisu_package(tmp_path, suffix):
 def test_gltf_textures_reach_ktx2_images_through_khr_texture_basisu(tmp_path):
     doc = json.loads(_basisu_package(tmp_path, ".gltf").read_text())
     assert doc["extensionsUsed"] == doc["extensionsRequired"] == ["KHR_texture_basisu"]
-    # marble's polish reflects: its package takes the base colour and the ORM map (matc.run.pbr).
-    assert [i["mimeType"] for i in doc["images"]] == ["image/ktx2"] * 3
-    assert [i["uri"] for i in doc["images"]] == ["marble_base_color.ktx2", "marble_orm.ktx2", "marble_normal.ktx2"]
-    assert [t["extensions"]["KHR_texture_basisu"]["source"] for t in doc["textures"]] == [0, 1, 2]
+    # marble's polish is a dielectric's, one roughness everywhere: its package takes the base colour, with
+    # metallic 0 and roughness 0.05 as factors (matc.run.pbr), and the normal map.
+    assert [i["mimeType"] for i in doc["images"]] == ["image/ktx2"] * 2
+    assert [i["uri"] for i in doc["images"]] == ["marble_base_color.ktx2", "marble_normal.ktx2"]
+    assert [t["extensions"]["KHR_texture_basisu"]["source"] for t in doc["textures"]] == [0, 1]
     assert all("source" not in t for t in doc["textures"])     # no core fallback: the extension is required
 
 
@@ -207,7 +208,7 @@ def test_khronos_validator_finds_no_error_and_only_its_missing_basisu_support(tm
     from test_packages import _validator_report
     issues = _validator_report(_basisu_package(tmp_path, suffix))["issues"]
     assert issues["numErrors"] == 0, issues["messages"]
-    assert sorted((m["code"], m["severity"], m["pointer"]) for m in issues["messages"]) == unsupported_basisu(3)
+    assert sorted((m["code"], m["severity"], m["pointer"]) for m in issues["messages"]) == unsupported_basisu(2)
 
 
 @pytest.mark.ktx

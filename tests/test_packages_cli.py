@@ -54,9 +54,11 @@ def test_gltf_and_mtlx_bake_the_maps_they_need_and_pass_their_validators(tmp_pat
     _clean(report)
     assert report["issues"]["numInfos"] == 0
     doc = json.loads((tmp_path / "marble.gltf").read_text())
-    # the specular tint is white (marble's reflection is grey): a default, no KHR_materials_specular
-    assert [i["uri"] for i in doc["images"]] == ["maps/marble_base_color.png", "maps/marble_orm.png",
-                                                 "maps/marble_normal.png"]
+    # the specular tint is white (marble's reflection is grey): a default, no KHR_materials_specular; and the
+    # polish is a dielectric's of one fall-off, so metallic and roughness are factors, not the orm map
+    assert [i["uri"] for i in doc["images"]] == ["maps/marble_base_color.png", "maps/marble_normal.png"]
+    pbr = doc["materials"][0]["pbrMetallicRoughness"]
+    assert pbr["metallicFactor"] == 0.0 and pbr["roughnessFactor"] == pytest.approx(0.05)
     assert "extensionsUsed" not in doc
     assert _validated(tmp_path / "marble.mtlx")[1] == (True, "")
 
@@ -223,13 +225,11 @@ def test_where_the_analysis_is_unsure_the_measured_seam_decides_and_a_note_says_
 
 #: material -> (glTF extensions, pbrMetallicRoughness entries that are textures, MaterialX inputs from images)
 PBR_PACKAGES = [
-    ("gold", ["KHR_materials_specular"], {"baseColorTexture", "metallicRoughnessTexture"},
-     {"base_color", "metalness", "specular_roughness", "specular_color"}),
+    ("gold", ["KHR_materials_specular"], {"baseColorTexture"}, {"base_color", "specular_color"}),
     ("glass", ["KHR_materials_transmission"], {"baseColorTexture"}, {"base_color", "transmission_color"}),
     ("water", ["KHR_materials_ior", "KHR_materials_specular", "KHR_materials_transmission"],
      {"baseColorTexture", "metallicRoughnessTexture"},
-     {"base_color", "metalness", "specular_roughness", "specular_color", "transmission", "transmission_color",
-      "normal"}),
+     {"base_color", "specular_roughness", "specular_color", "transmission", "transmission_color", "normal"}),
 ]
 
 
@@ -253,8 +253,9 @@ def test_reflecting_and_transmitting_materials_package_their_lobes(tmp_path, nam
     assert doc["images"][0]["uri"] == f"{name}_base_color.png"
     if "metallicRoughnessTexture" in textures:
         assert doc["images"][pbr["metallicRoughnessTexture"]["index"]]["uri"] == f"{name}_orm.png"
-    else:           # glass: one metalness and one roughness over the plane, as factors
-        assert 0 < pbr["metallicFactor"] < 0.1 and 0 < pbr["roughnessFactor"] < 0.1
+    else:           # one metalness and one roughness over the plane, as factors: gold a metal, glass not
+        metal, rough = (1.0, 0.2) if name == "gold" else (0.0, 0.0488)
+        assert pbr["metallicFactor"] == metal and pbr["roughnessFactor"] == pytest.approx(rough, abs=1e-3)
     if "KHR_materials_ior" in extensions:
         assert mat["extensions"]["KHR_materials_ior"] == {"ior": 1.33}
     mx, (ok, why) = _validated(tmp_path / "p.mtlx")

@@ -18,6 +18,11 @@ STDLIB = sorted(p for p in (ROOT / "matc" / "data" / "stdlib_materials").glob("*
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 SCALARS = ("metallic", "roughness", "transmission", "ior", "opacity")
+#: A dielectric's most head-on reflectance (matc-bake(1), metallic): an index of 2's, ((2 - 1) / (2 + 1))^2.
+F0 = 1 / 9
+#: metallic and roughness of mix(0.8 light, 0.8 reflection of fall-off 0.4, 0.25): the reflection's 0.2
+#: less a dielectric's F0 of it is metal, over the light's 0.6
+M, R = (0.2 - F0) / (0.8 - F0), 0.4
 
 
 def _baked(source, maps, n=4, **kw):
@@ -39,9 +44,19 @@ HAND_WORKED = [
     # a pure light term: a rough dielectric, no reflection (a white tint)
     ("rgb(0.2, 0.4, 0.6) * light(direct_and_ambient)",
      dict(metallic=0, roughness=1, transmission=0, opacity=1, base_color=(0.2, 0.4, 0.6), specular=(1, 1, 1))),
-    # a 50/50 mix of a grey light term and a grey reflection
+    # a 50/50 mix of a grey light term and a grey reflection: a dielectric's F0 of the reflection's 0.4 is
+    # dielectric specular, the rest is metal
     ("mix(rgb(0.8, 0.8, 0.8) * light(), reflection(falloff: 0.4) * rgb(0.8, 0.8, 0.8), 0.5)",
-     dict(metallic=0.5, roughness=0.4, transmission=0, base_color=(0.8, 0.8, 0.8))),
+     dict(metallic=(0.4 - F0) / (0.8 - F0), roughness=0.4, transmission=0,
+          base_color=(0.8 - F0 + F0 * (0.4 - F0) / (0.8 - F0),) * 3)),
+    # a clear coat: an untinted reflection, 0.06 head-on, over red paint: a dielectric, the paint its base colour
+    ("mix(rgb(0.45, 0.01, 0.02) * light(), reflection(falloff: 0.0), 0.06)",
+     dict(metallic=0, roughness=0, base_color=(0.423, 0.0094, 0.0188), specular=(1, 1, 1))),
+    # steel: an untinted reflection brighter head-on than any dielectric's is a metal's
+    ("reflection(falloff: 0.3) * 0.6", dict(metallic=1, roughness=0.3, base_color=(0.6, 0.6, 0.6))),
+    # glass: a Fresnel-weighted reflection, 0.04 head-on, over a transparency: all transmitted, no metal
+    ("mix(transparency(falloff: 0.05, ior: 1.5), reflection(falloff: 0.02), 0.04)",
+     dict(metallic=0, transmission=1, opacity=0, ior=1.5, base_color=(0.96, 0.96, 0.96))),
     # a transparency of index 1.5: all transmitted
     ("transparency(falloff: 0.1, ior: 1.5)",
      dict(metallic=0, roughness=0.1, transmission=1, opacity=0, ior=1.5, base_color=(1, 1, 1))),
@@ -69,7 +84,7 @@ def test_packed_maps_hold_their_channels():
     px = _baked(_material("mix(rgb(0.8, 0.8, 0.8) * light(), reflection(falloff: 0.4) * 0.8, 0.25)"),
                 ["orm", "hdrp_mask", "urp_metallic", "metallic", "roughness"]).pixels["m"]
     m, r = px["metallic"][..., 0], px["roughness"][..., 0]
-    assert np.allclose(m, 0.25) and np.allclose(r, 0.4)
+    assert np.allclose(m, M) and np.allclose(r, 0.4)
     assert np.allclose(px["orm"], np.stack([np.ones_like(m), r, m], -1))
     assert np.allclose(px["hdrp_mask"], np.stack([m, np.ones_like(m), np.ones_like(m), 1 - r], -1))
     assert np.allclose(px["urp_metallic"], np.stack([m, m, m, 1 - r], -1))
@@ -93,13 +108,14 @@ def test_stdlib_maps_follow_the_documented_formulas(path):
                         settings=BakeSettings(width=4, height=4, samples=1))
     assert res.ok, res.diagnostics
     for px in res.pixels.values():
-        a, r = px["albedo"], px["reflection"]
-        t = px["base_color"] - a - r
-        mag = [np.abs(x).mean(-1) for x in (a, r, t)]
+        a, r, metallic = px["albedo"], px["reflection"], px["metallic"]
+        d = np.clip(r.min(-1, keepdims=True), 0, F0)        # the dielectric specular, the rest metal
+        t = px["base_color"] - a - (r - d) - metallic * d
+        mag = [np.abs(x).mean(-1) for x in (a, r - d, t)]
         s = sum(mag)
-        metallic = np.where(s > 0, mag[1] / np.where(s > 0, s, 1), 0)
+        want = np.where(s > 0, mag[1] / np.where(s > 0, s, 1), 0)
         transmission = np.where(s > 0, mag[2] / np.where(s > 0, s, 1), 0)
-        assert np.allclose(px["metallic"][..., 0], np.clip(metallic, 0, 1), atol=1e-5)
+        assert np.allclose(metallic[..., 0], np.clip(want, 0, 1), atol=1e-5)
         assert np.allclose(px["transmission"][..., 0], np.clip(transmission, 0, 1), atol=1e-5)
         assert np.allclose(px["opacity"][..., 0], 1 - px["transmission"][..., 0])
         assert np.all((px["roughness"] >= 0) & (px["roughness"] <= 1))
@@ -115,7 +131,7 @@ def test_packed_maps_channel_order_read_back(tmp_path, ext, bits):
     res = matc.bake_set(source, str(tmp_path / f"{{map}}{ext}"), maps=["orm", "hdrp_mask", "urp_metallic"],
                         settings=BakeSettings(width=4, height=4, samples=1, bits=bits))
     assert res.ok, res.diagnostics
-    m, r = 0.25, 0.4
+    m, r = M, 0.4
     want = {"orm": (1, r, m), "hdrp_mask": (m, 1, 1, 1 - r), "urp_metallic": (m, m, m, 1 - r)}
     for name, values in want.items():
         raw = oiio.ImageSpec()
@@ -136,7 +152,6 @@ BUMPY = """material bumpy {
     output displacement(front: u * 0.5)
 }
 """
-M, R = 0.25, 0.4
 #: preset -> {file's {map} part: (the map, its channels' values; None: not constant)}, and the normal's convention
 PRESET_FILES = [
     ("gltf", {"base_color": (3, None), "orm": (3, (1, R, M)), "normal": (3, None)}, "opengl"),

@@ -13,21 +13,27 @@ weight.  The weights are fragments of the set's material, planned once for
 every derived map (the builder shares their variants), evaluated in the same
 walk as the other maps; the maps are numpy formulas of them per band.
 
-With |X| the mean of X's channels' magnitudes, A the albedo, R the specular
-weight, T the transmission weight and S = |A| + |R| + |T|:
+A metal tints its reflection with its own colour; a dielectric (a clear
+coat, glass, water) reflects untinted, and little head-on (a Fresnel
+fall-off: 0.04 for an index of 1.5).  So the reflection weight R splits into
+a dielectric specular D, its untinted part (the least of its channels) up to
+DIELECTRIC_F0, a dielectric's most head-on, and the metal M = R - D: what is
+tinted, or brighter head-on than a dielectric reflects.  With |X| the mean
+of X's channels' magnitudes, A the albedo, T the transmission weight and
+S = |A| + |M| + |T| (what a metallic-roughness base colour is made of):
 
-    metallic      |R| / S  (0 where S is 0)
+    metallic      |M| / S  (0 where S is 0)
     transmission  |T| / S
     opacity       1 - transmission
     roughness     sum |W_g| f_g / sum |W_g| over the reflection and
                   transparency groups g of fall-off f_g; 1 where none weighs
     ior           sum |W_g| n_g / sum |W_g| over the transparency groups of
                   index n_g; 1.5 where none weighs (glTF's default)
-    base_color    A + R + T: what a metallic-roughness base colour is
-                  (diffuse where dielectric, the reflection where metal,
-                  the tint of what is transmitted)
+    base_color    A + M + T + metallic D: the diffuse colour where
+                  dielectric, the reflection where metal, the tint of what
+                  is transmitted
     specular      R / max(R's channels): the reflection's tint, white where
-                  there is none (the dielectric specular colour)
+                  there is none (white where it is dielectric)
     orm           (1, roughness, metallic): no fragment defines occlusion
     hdrp_mask     (metallic, 1, 1, 1 - roughness): HDRP's mask map
     urp_metallic  (metallic, metallic, metallic, 1 - roughness)
@@ -55,6 +61,11 @@ ABOVE_ONE = ("ior",)
 #: The maps that read the roughness and the ior, so warn where they blend lobes.
 _READ_ROUGHNESS = ("roughness", "orm", "hdrp_mask", "urp_metallic")
 _ONE, _ZERO = (1.0, 1.0, 1.0), (0.0, 0.0, 0.0)
+#: The most a dielectric reflects head-on: ((n - 1) / (n + 1))^2 at an index n of 2 (glass, 1.5, is 0.04,
+#: water 0.02, a clear coat or a glaze 0.04 to 0.1); an untinted reflection above it is a metal's.
+DIELECTRIC_F0 = 1.0 / 9.0
+#: The metallic share that is taken as none: what a float32 weight's rounding leaves between its channels.
+ROUNDING = 1e-5
 
 
 def channels_of(name: str) -> tuple:
@@ -98,10 +109,22 @@ class LobePixels:
             self.known[key] = (np.abs(x[..., 0]) + np.abs(x[..., 1]) + np.abs(x[..., 2])) * third
         return self.known[key]
 
+    def dielectric(self) -> np.ndarray:
+        """D, one plane: the reflection's untinted part (its least channel) up to DIELECTRIC_F0."""
+        def make():
+            r = self.r
+            least = np.minimum(np.minimum(r[..., 0], r[..., 1]), r[..., 2])
+            return np.clip(least, 0, self.dtype.type(DIELECTRIC_F0))
+        return self._once("dielectric", make)
+
+    def metal(self) -> np.ndarray:
+        """M = R - D: the reflection that is a metal's."""
+        return self._once("metal", lambda: self.r - self.dielectric()[..., None])
+
     def fraction(self, x) -> np.ndarray:
         with np.errstate(all="ignore"):
             if "sum" not in self.known:
-                self.known["sum"] = self.mag(self.a) + self.mag(self.r) + self.mag(self.t)
+                self.known["sum"] = self.mag(self.a) + self.mag(self.metal()) + self.mag(self.t)
             s = self.known["sum"]
             return np.clip(np.where(s > 0, self.mag(x) / s, 0), 0, 1).astype(self.dtype, copy=False)
 
@@ -123,7 +146,11 @@ class LobePixels:
         return self.known[name]
 
     def metallic(self):
-        return self._once("metallic", lambda: self.fraction(self.r))
+        def make():
+            m = self.fraction(self.metal())
+            # a share below ROUNDING is the float error of an untinted reflection's channels, not a tint
+            return np.where(m < self.dtype.type(ROUNDING), self.dtype.type(0), m)
+        return self._once("metallic", make)
 
     def roughness(self):
         return self._once("roughness", lambda: np.clip(self.blend(1, ("specular", "transmission"), 1.0), 0, 1))
@@ -148,7 +175,7 @@ FORMULAS = {
     "transmission": lambda p: p.transmission()[..., None],
     "opacity": lambda p: (1 - p.transmission())[..., None],
     "ior": lambda p: p.blend(2, ("transmission",), DEFAULT_IOR)[..., None],
-    "base_color": lambda p: (p.a + p.r + p.t).astype(p.dtype),
+    "base_color": lambda p: (p.a + p.metal() + p.t + (p.metallic() * p.dielectric())[..., None]).astype(p.dtype),
     "specular": _tint,
     "orm": lambda p: _stack(np.ones_like(p.metallic()), p.roughness(), p.metallic()),
     "hdrp_mask": lambda p: _stack(p.metallic(), np.ones_like(p.metallic()), np.ones_like(p.metallic()),
