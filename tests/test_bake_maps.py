@@ -217,7 +217,11 @@ def test_maps_share_their_subgraphs(monkeypatch):
     assert calls == {64: 1}                 # one band, one noise for three maps
     calls.clear()
     baked(NOISY, ["albedo", "color", "height", "normal"])
-    assert calls == {64: 1, 81: 1}          # and once at the 9 x 9 corners for the normal
+    # one walk still: the normal differentiates the height's 64 samples and the 4 x 8 around them
+    assert calls == {64 + 32: 1}
+    calls.clear()
+    baked(NOISY, ["normal"])                # a normal alone: the same points, no walk at the 9 x 9 corners
+    assert calls == {64 + 32: 1}
 
 
 def test_pattern_writes_every_material(tmp_path):

@@ -98,12 +98,13 @@ class SetPlan:
     @property
     def roots(self) -> list:
         """The fragments a band evaluates at the pixels' samples (each once)."""
-        return list(dict.fromkeys(r for m in self.maps if m.kind != "normal"
+        return list(dict.fromkeys(r for m in self.maps
                                   for r in (m.inputs if m.kind == "derived" else (m.root,))))
 
     @property
     def slope_root(self) -> Optional[int]:
-        """The displacement a normal map differentiates (at the pixels' corners)."""
+        """The displacement a normal map differentiates (at the pixels' samples, one of the roots, and one
+        sample around each band)."""
         return next((m.root for m in self.maps if m.kind == "normal"), None)
 
 

@@ -3,9 +3,9 @@ evaluation per band, to files (each through matc.system.atomic) or arrays.
 
 A band evaluates the plan's roots at the pixels' samples in one walk of the
 set's material (shared subgraphs once), box-filters each, and, for a normal
-map, evaluates the displacement at the corners of the pixels' samples: the
-normal is the pixel's mean slope (central differences at +-1/2 sample, see
-:func:`normal_from_corners`).  The numpy evaluator bakes sets (the GL engine
+map, differentiates the displacement's samples of that walk, evaluated again
+only one sample around the band: the normal is the mean of the samples'
+slopes (central differences across each, see :func:`normal_from_samples`).  The numpy evaluator bakes sets (the GL engine
 bakes one output per shader).
 
 Files: a set is written whole or not at all: every map goes to its own
@@ -49,20 +49,6 @@ ENGINE_NOTE = "numpy (a texture set is one evaluation of every map; gl bakes one
 # --------------------------------------------------------------------------- one band
 
 
-def corner_points(settings: BakeSettings, rows: tuple, context) -> tuple:
-    """The plane's points at the corners of the sample grid of pixel rows
-    ``rows``: (k*rows + 1) x (k*width + 1) of them, row by row from the top,
-    with k x k samples a pixel; and that grid's shape."""
-    k = len(sample_offsets(settings.samples))
-    nx, ny = k * settings.width, k * settings.height
-    xs = np.arange(nx + 1, dtype=np.float64) / nx
-    ys = np.arange(k * rows[0], k * rows[1] + 1, dtype=np.float64) / ny
-    shape = (len(ys), len(xs))
-    u = np.broadcast_to(xs[None, :], shape).reshape(-1).astype(settings.dtype)
-    v = np.broadcast_to(1.0 - ys[:, None], shape).reshape(-1).astype(settings.dtype)
-    return surface_points(u, v, context=context, side=settings.side, dtype=settings.dtype), shape
-
-
 def height_of(rgb: np.ndarray) -> np.ndarray:
     """A displacement colour's height, (R + G + B) / 3, as matc.engines.bands's displacement bakes it."""
     dt = rgb.dtype.type
@@ -70,21 +56,58 @@ def height_of(rgb: np.ndarray) -> np.ndarray:
         return (rgb[..., 0] + rgb[..., 1] + rgb[..., 2]) / dt(3.0)
 
 
-def normal_from_corners(h: np.ndarray, settings: BakeSettings, options: MapOptions) -> np.ndarray:
+def halo_points(settings: BakeSettings, rows: tuple, context) -> dict:
+    """The plane's points one sample outside the sample grid of pixel rows
+    ``rows`` (k x k samples a pixel, at the centres of their cells): the
+    sample row above it and the one below (k*width each), then the sample
+    column left of it and the one right (k*rows each).  Outside the plane
+    where the band is at its edge: the displacement continues there (a tiled
+    one wraps), so an edge pixel's slope is as central as any other's."""
+    k = len(sample_offsets(settings.samples))
+    nx, ny = k * settings.width, k * settings.height
+    y0, y1 = k * rows[0], k * rows[1]
+    across = (np.arange(nx, dtype=np.float64) + 0.5) / nx
+    down = (np.arange(y0, y1, dtype=np.float64) + 0.5) / ny
+    u = np.concatenate([across, across, np.full(len(down), -0.5 / nx), np.full(len(down), 1.0 + 0.5 / nx)])
+    ys = np.concatenate([np.full(nx, (y0 - 0.5) / ny), np.full(nx, (y1 + 0.5) / ny), down, down])
+    dt = settings.dtype
+    return surface_points(u.astype(dt), (1.0 - ys).astype(dt), context=context, side=settings.side, dtype=dt)
+
+
+def sample_grid(values: np.ndarray, settings: BakeSettings, rows: tuple) -> np.ndarray:
+    """(points, C) values at the band's samples, ordered as plane_points orders
+    them (row, column, sample row, sample column), -> (k*rows, k*width, C)."""
+    k = len(sample_offsets(settings.samples))
+    n, w = rows[1] - rows[0], settings.width
+    return values.reshape(n, w, k, k, -1).transpose(0, 2, 1, 3, 4).reshape(n * k, w * k, -1)
+
+
+def haloed_heights(inner: np.ndarray, halo: np.ndarray) -> np.ndarray:
+    """The band's sample heights (k*rows, k*width) framed by the halo's
+    (halo_points' order) -> (k*rows + 2, k*width + 2); its corners, which no
+    central difference reads, are 0."""
+    r, w = inner.shape
+    out = np.zeros((r + 2, w + 2), dtype=inner.dtype)
+    out[1:-1, 1:-1] = inner
+    out[0, 1:-1], out[-1, 1:-1] = halo[:w], halo[w:2 * w]
+    out[1:-1, 0], out[1:-1, -1] = halo[2 * w:2 * w + r], halo[2 * w + r:]
+    return out
+
+
+def normal_from_samples(h: np.ndarray, settings: BakeSettings, options: MapOptions) -> np.ndarray:
     """The encoded tangent-space normals (rows, width, 3) of heights ``h`` at
-    the sample grid's corners (k*rows + 1, k*width + 1).  Each sample cell's
-    slope is the central difference across it, its corners averaged per side
-    (dh/du = (right - left) / cell width; v grows upwards, rows downwards); a
-    pixel's slope is the mean over its k x k cells.  n = normalise(-s dh/du,
-    -s dh/dv, 1) (Y negated for directx), written as n * 0.5 + 0.5."""
+    the band's samples framed by one sample each side (k*rows + 2, k*width + 2).
+    Each sample's slope is the central difference across it, to the samples
+    on either side (dh/du = (right - left) / 2 sample widths; v grows upwards,
+    rows downwards); a pixel's slope is the mean over its k x k samples.
+    n = normalise(-s dh/du, -s dh/dv, 1) (Y negated for directx), written as
+    n * 0.5 + 0.5."""
     k = len(sample_offsets(settings.samples))
     dt = np.dtype(settings.dtype)
     du, dv = dt.type(1.0 / (k * settings.width)), dt.type(1.0 / (k * settings.height))
     with np.errstate(all="ignore"):
-        across = h[:-1] + h[1:]                 # each cell's left and right sides, summed down them
-        dhdu = (across[:, 1:] - across[:, :-1]) / (dt.type(2.0) * du)
-        down = h[:, :-1] + h[:, 1:]             # each cell's top and bottom sides
-        dhdv = (down[:-1] - down[1:]) / (dt.type(2.0) * dv)
+        dhdu = (h[1:-1, 2:] - h[1:-1, :-2]) / (dt.type(2.0) * du)
+        dhdv = (h[:-2, 1:-1] - h[2:, 1:-1]) / (dt.type(2.0) * dv)
         if k > 1:
             rows, width = dhdu.shape[0] // k, settings.width
             dhdu = sample_mean(dhdu.reshape(rows, k, width, k), (1, 3), dt)
@@ -108,16 +131,23 @@ def set_band(plan: SetPlan, settings: BakeSettings, options: MapOptions, rows: t
     ctx = plan.context
     roots = plan.roots
     got: dict = {}
+    slopes = None
     if roots:
         pts = plane_points(settings.width, settings.height, context=ctx, samples=settings.samples, rows=rows,
                            side=settings.side, dtype=settings.dtype)
+        n = len(pts["u"])
+        if plan.slope_root is not None:
+            # the normal's ring of samples around the band, in the same walk: a walk of its own costs more
+            # (a walk's fixed cost, per fragment) than every root at these few more points
+            halo = halo_points(settings, rows, ctx)
+            pts = surface_points(np.concatenate([pts["u"], halo["u"]]), np.concatenate([pts["v"], halo["v"]]),
+                                 context=ctx, side=settings.side, dtype=settings.dtype)
         vals = evaluate_tiled(plan.material, roots, settings, ctx, pts)
-        got = {root: box_filter(v, settings, rows) for root, v in zip(roots, vals)}
-    slopes = None
-    if plan.slope_root is not None:
-        pts, shape = corner_points(settings, rows, ctx)
-        h = height_of(evaluate_tiled(plan.material, [plan.slope_root], settings, ctx, pts)[0]).reshape(shape)
-        slopes = normal_from_corners(h, settings, options)
+        got = {root: box_filter(v[:n], settings, rows) for root, v in zip(roots, vals)}
+        if plan.slope_root is not None:     # the normal: the height at the samples, and one sample around them
+            h = height_of(vals[roots.index(plan.slope_root)])
+            inner = sample_grid(h[:n, None], settings, rows)[..., 0]
+            slopes = normal_from_samples(haloed_heights(inner, h[n:]), settings, options)
     out: dict = {}
     shared: dict = {}       # what the band's derived maps have in common (matc.run.pbr)
     for m in plan.maps:
