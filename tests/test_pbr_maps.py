@@ -213,6 +213,14 @@ def test_directx_normals_flip_green(tmp_path):
     assert np.allclose(greens["unreal"], 1 - greens["gltf"], atol=1 / 255)
 
 
+def test_the_preset_choice_is_the_presets_table():
+    """--preset's choices are matc.run.presets.PRESETS' names, in its order (one definition)."""
+    from matc.commands.bake_cmd import command
+    from matc.run.presets import PRESETS
+    option = next(p for p in command.params if p.name == "preset")
+    assert list(option.type.choices) == list(PRESETS)
+
+
 def test_an_unknown_preset_is_refused():
     res = matc.bake_set(_material("light()"), None, maps=(), preset="cryengine")
     assert [d.code for d in res.diagnostics] == ["E901"] and "gltf, unreal" in res.diagnostics[0].message

@@ -11,6 +11,7 @@ from matc import api, run
 from matc.diagnostics import Severity
 from matc.display import display
 from matc.limits import MAX_SAMPLES
+from matc.run.presets import PRESETS
 from matc.commands.common import show
 from matc.commands.options import (FINITE, INPUT_KINDS, SAMPLES, SIZE, LABEL_RENAMES, Renamed, RenamedOptions,
                                    approx_error_option, color_option, input_kind)
@@ -59,7 +60,7 @@ class _Progress:
                    "reflection, base_color, metallic, roughness, specular, transmission, ior, opacity, the packed "
                    "orm, hdrp_mask or urp_metallic, or an output label; all from one evaluation "
                    "(matc-bake(1), TEXTURE SETS).")
-@click.option("--preset", type=click.Choice(["gltf", "unreal", "unity-hdrp", "unity-urp", "godot"]),
+@click.option("--preset", type=click.Choice(list(PRESETS)),
               help="The maps an engine's material takes, its packed mask among them, in its normal convention "
                    "and with its file names in {map}; implies --map (matc-bake(1), PRESETS).")
 @click.option("--normal-strength", type=FINITE, default=1.0, show_default=True,
@@ -171,7 +172,6 @@ def _refuse_convention(preset, normal_convention: str) -> None:
     if preset is None or click.get_current_context().get_parameter_source("normal_convention") \
             == click.core.ParameterSource.DEFAULT:
         return
-    from matc.run.presets import PRESETS
     wanted = PRESETS[preset].normal_convention
     if normal_convention != wanted:
         raise click.UsageError(f"--preset {preset} writes {wanted} normal maps; --normal-convention "
