@@ -13,7 +13,8 @@ its CPU seconds are the bake's), to PNG files and to memory, and
 prints the wall and CPU times and their ratios (target <= 2x).  To files the set also
 encodes six PNGs instead of one (about 0.2 to 0.7 s a megapixel each on
 one core), which no sharing of the evaluation saves; to memory the ratio is
-the evaluation's.  --repeat takes the best of several runs of each.
+the evaluation's.  --repeat takes the best of several runs of each, the
+albedo's and the set's in turns (the same load on a shared machine).
 """
 from __future__ import annotations
 
@@ -44,14 +45,17 @@ MATERIAL = """material polished {
 FULL = ("albedo", "normal", "height", "roughness", "metallic", "orm")
 
 
-def best(maps, args, out, material) -> tuple:
-    """(wall, CPU) seconds of the quickest of --repeat bakes."""
+def best_pair(args, out, material) -> tuple:
+    """((wall, CPU) of the albedo alone, (wall, CPU) of the full set): the quickest of --repeat
+    bakes of each, taken in turns (albedo, set, albedo, set...) so both see the same load."""
     # band workers off: every band in the child itself, so its CPU seconds are the whole bake's
     env = {**os.environ, "MATC_BAKE_PROCESSES": "1"}
-    runs = [bench_maps.run(maps, args.size, args.samples, out, material=material, env=env)
-            for _ in range(args.repeat)]
-    quickest = min(runs, key=lambda r: r["seconds"])
-    return quickest["seconds"], quickest["cpu_seconds"]
+    runs: dict = {"albedo": [], "full": []}
+    for _ in range(args.repeat):
+        for name, maps in (("albedo", ("albedo",)), ("full", FULL)):
+            runs[name].append(bench_maps.run(maps, args.size, args.samples, out, material=material, env=env))
+    return tuple((min(r["seconds"] for r in runs[n]), min(r["cpu_seconds"] for r in runs[n]))
+                 for n in ("albedo", "full"))
 
 
 def main(argv=None) -> int:
@@ -68,7 +72,7 @@ def main(argv=None) -> int:
     times = {}
     with tempfile.TemporaryDirectory() as tmp:
         for where, out in (("files", str(Path(tmp) / "{material}_{map}.png")), ("memory", None)):
-            times[where] = (best(("albedo",), args, out, material), best(FULL, args, out, material))
+            times[where] = best_pair(args, out, material)
     print(f"{args.size}x{args.size}, {args.samples} sample(s), numpy engine, "
           f"{args.material or 'the built-in stone'}")
     print(f"  maps: {', '.join(FULL)}; wall (CPU) seconds; CPU says more on a loaded machine")

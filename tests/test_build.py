@@ -177,6 +177,13 @@ def test_a_failing_target_does_not_stop_the_others(tmp_path):
     ("[build]\n[[build.target]]\nsources = ['materials/*.mat']\nsamples = 'many'\n", "matc.toml:4:1", "'samples' must be int"),
     ("[build]\n[[build.target]]\nsources = ['materials/*.mat']\nout = 'o/{colour}.png'\n", "matc.toml:4:1", "unknown fields {colour}"),
     ("[lint]\n", "matc.toml", "no [build] table"),
+    # an engine's preset: one of the presets table's names, in its own normal convention
+    ("[build]\n[[build.target]]\nsources = ['materials/*.mat']\npreset = 'cryengine'\nformats = ['png']\n",
+     "matc.toml:4:1", "'preset' is 'cryengine'; one of gltf, unreal, unity-hdrp, unity-urp, godot"),
+    ("[build]\n[[build.target]]\nsources = ['materials/*.mat']\npreset = 3\n", "matc.toml:4:1",
+     "'preset' must be str"),
+    ("[build]\n[[build.target]]\nsources = ['materials/*.mat']\npreset = 'unreal'\nnormal_convention = 'opengl'\n",
+     "matc.toml:5:1", "'normal_convention' is 'opengl'; preset 'unreal' writes directx normal maps"),
     # a [build] out's problem is at its own line, not at the target that uses it
     ("[build]\nout = 'o/{colour}.png'\n[[build.target]]\nsources = ['materials/*.mat']\n", "matc.toml:2:1",
      "unknown fields {colour}"),
@@ -599,6 +606,39 @@ def test_outputs_that_are_one_file_by_a_hard_link_are_refused_by_the_output_guar
     assert r.returncode == 2 and "E900" in err and "same file as" in err, err
     assert (lib / "pkg" / "bumpy_normal.png").read_bytes() == b"old"
     assert sorted(p.name for p in (lib / "pkg").iterdir()) == ["bumpy_normal.png"]
+
+
+def test_a_preset_target_makes_the_engines_files_and_is_incremental(tmp_path):
+    """preset = "unreal": its maps under its file names (matc bake --preset's), DirectX normals;
+    up to date on a second build, remade when the preset changes."""
+    lib = tmp_path / "lib"
+    (lib / "materials").mkdir(parents=True)
+    (lib / "materials" / "bumpy.mat").write_text(
+        'material bumpy {\n    n = noise(perlin, geometry("map_u", "map_v", "") * 4)\n'
+        '    output color(front: mix(n * light(), reflection(falloff: 0.3), 0.5))\n'
+        '    output displacement(front: n * 0.01)\n}\n')
+    manifest = ('[build]\n[[build.target]]\nsources = ["materials/bumpy.mat"]\npreset = "{}"\nsizes = ["4"]\n'
+                'formats = ["png"]\nsamples = 1\nout = "out/T_{{material}}_{{map}}.{{ext}}"\n')
+    (lib / "matc.toml").write_text(manifest.format("unreal"))
+    res = build(str(lib / "matc.toml"), jobs=1)
+    assert res.exit_status() == 0, [m.report for m in res.made]
+    made = sorted(p.name for p in (lib / "out").glob("*.png"))
+    assert made == ["T_bumpy_BC.png", "T_bumpy_H.png", "T_bumpy_N.png", "T_bumpy_ORM.png"]
+    direct = tmp_path / "direct"
+    direct.mkdir()
+    r = matc("bake", str(lib / "materials" / "bumpy.mat"), "--preset", "unreal", "--size", "4", "--samples", "1",
+             "-o", str(direct / "T_{material}_{map}.png"))
+    assert r.returncode == 0, r.stderr
+    for name in made:       # what matc bake --preset unreal writes, pixel for pixel
+        import OpenImageIO as oiio
+        a, b = (oiio.ImageBuf(str(d / name)) for d in (lib / "out", direct))
+        assert oiio.ImageBufAlgo.compare(a, b, 0, 0).maxerror == 0, name
+    assert build(str(lib / "matc.toml"), dry_run=True).planned == []
+    (lib / "matc.toml").write_text(manifest.format("godot"))
+    res = build(str(lib / "matc.toml"), jobs=1)
+    assert res.exit_status() == 0 and len(res.made) == 1
+    assert {"T_bumpy_albedo.png", "T_bumpy_orm.png", "T_bumpy_normal.png", "T_bumpy_heightmap.png"} <= {
+        p.name for p in (lib / "out").glob("*.png")}
 
 
 def test_derived_maps_are_set_targets_and_glossy_packages_hold_them(tmp_path):

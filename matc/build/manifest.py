@@ -12,11 +12,11 @@ pyproject.toml), expanded into targets.
     samples = 4                              # and every other matc bake option
 
 Every product of sources x materials x maps x sizes x formats is a target
-with its own output file.  With ``set = true``, or a ``gltf``/``mtlx``
-package pattern, the maps of one source x material x size x format are one
-target instead: a texture set, every map from one evaluation (matc bake
---map), and its packages (matc bake --gltf/--mtlx), written whole or not at
-all.  A map only a set defines (albedo, normal, height, reflection) is a
+with its own output file.  With ``set = true``, a ``gltf``/``mtlx``
+package pattern or an engine's ``preset``, the maps of one source x
+material x size x format are one target instead: a texture set, every map
+from one evaluation (matc bake --map, --preset), and its packages (matc
+bake --gltf/--mtlx), written whole or not at all.  A map only a set defines (albedo, normal, height, reflection) is a
 texture set of that one map.  Problems are diagnostics E930 with the
 manifest's line and column where the TOML says where (a bad key, a bad
 value)."""
@@ -54,11 +54,18 @@ OPTIONS = {
     "normal_strength": (float, 1.0),    # texture-set maps (matc bake --normal-strength...)
     "normal_convention": (str, "opengl"),
     "height_range": (str, "normalized"),
+    "preset": (str, None),              # an engine's texture set (matc bake --preset): implies set = true
 }
 AXES = ("sources", "materials", "maps", "sizes", "formats")
 CHOICES = {"precision": ("float32", "float64"), "format": ("half", "float"), "side": ("front", "back"),
            "alternative": ("a", "b"), "normal_convention": ("opengl", "directx"),
            "height_range": ("normalized", "absolute")}
+
+
+def preset_names() -> tuple:
+    """The presets a target's 'preset' may name: matc.run.presets' table (imported when one names one)."""
+    from matc.run.presets import PRESETS
+    return tuple(PRESETS)
 
 
 def set_maps() -> tuple:
@@ -97,7 +104,7 @@ class Target:
 
     @property
     def is_set(self) -> bool:
-        return bool(self.wanted or self.packages)
+        return bool(self.wanted or self.packages or dict(self.options).get("preset"))
 
     @property
     def paths(self) -> tuple:
@@ -365,12 +372,14 @@ def _expand_one(spec: dict, i: int, root: str, default_out: Optional[str], out_s
     as_set = spec.get("set", False)
     if not isinstance(as_set, bool):
         bad("'set' must be true or false", "set", i)
-    as_set = as_set is True or bool(packages)
-    # a package alone bakes the maps it is made of (as matc bake --gltf does without --map)
-    maps = _strings(spec, "maps", ["color"], bad, i) if "maps" in spec or not packages else []
+    as_set = as_set is True or bool(packages) or "preset" in spec
+    # a package or a preset alone bakes the maps it is made of (as matc bake --gltf or --preset without --map)
+    maps = _strings(spec, "maps", ["color"], bad, i) if "maps" in spec or not (packages or "preset" in spec) \
+        else []
     sizes = _sizes(spec, i, bad)
     formats = _formats(spec, i, packages, bad)
     options = _options(spec, i, bad)
+    _check_preset(dict(options), spec, i, bad)
     out = spec.get("out", default_out)
     problem = _pattern_problem(out) if "out" in spec else None
     if problem:
@@ -467,14 +476,27 @@ def _options(spec: dict, i: int, bad) -> list[tuple]:
             bad(f"'{name}' must be {'a list of strings' if kind is list else kind.__name__}"
                 + (" or \"auto\"" if name == "samples" else ""), name, i)
             continue
-        if name in CHOICES and v not in CHOICES[name]:
-            bad(f"'{name}' is '{display(str(v))}'; one of {', '.join(CHOICES[name])}", name, i)
+        choices = CHOICES.get(name) or (preset_names() if name == "preset" else None)
+        if choices and v not in choices:
+            bad(f"'{name}' is '{display(str(v))}'; one of {', '.join(choices)}", name, i)
             continue
         if name == "samples" and not 1 <= v <= MAX_SAMPLES:
             bad(f"'samples' must be 1 to {MAX_SAMPLES}", name, i)
             continue
         options.append((name, tuple(v) if kind is list else v))
     return options
+
+
+def _check_preset(options: dict, spec: dict, i: int, bad) -> None:
+    """E930 for a 'normal_convention' that contradicts the preset's own (matc bake --preset's usage error)."""
+    name = options.get("preset")
+    if name is None or "normal_convention" not in options:
+        return
+    from matc.run.presets import PRESETS
+    wanted = PRESETS[name].normal_convention
+    if options["normal_convention"] != wanted:
+        bad(f"'normal_convention' is '{options['normal_convention']}'; preset '{name}' writes {wanted} normal "
+            f"maps", "normal_convention", i)
 
 
 def _filled(pattern: str, fields: dict) -> str:
@@ -520,13 +542,26 @@ def _named(t: Target, name: str, material: Optional[str]) -> Target:
 
 
 def _with_set_maps(t: Target, material, maps_of) -> Target:
-    """A set target with its map files: the maps asked for, then those its
-    packages are made of (``maps_of(wanted, kinds, material, side)``)."""
+    """A set target with its map files: the maps asked for, then its
+    preset's, then those its packages are made of (``maps_of(wanted, kinds,
+    material, side, preset)``), each named by the preset's {map} part where
+    it has one."""
     kinds = [k for k, _ in t.packages]
-    maps = list(maps_of(t.wanted, kinds, material, t.option("side"))) if kinds else list(t.wanted)
-    set_maps = tuple((m, t.pattern.replace("{map}", m)) for m in maps)
+    preset = t.option("preset")
+    maps = list(maps_of(t.wanted, kinds, material, t.option("side"), preset)) if kinds or preset \
+        else list(t.wanted)
+    part = _file_part(preset)
+    set_maps = tuple((m, t.pattern.replace("{map}", part(m))) for m in maps)
     out = t.packages[0][1] if t.packages else set_maps[0][1]
     return dataclasses.replace(t, out=out, map=",".join(maps), set_maps=set_maps)
+
+
+def _file_part(preset: Optional[str]):
+    """map -> the {map} part of its file's name: the preset's, else the map's name."""
+    if preset is None:
+        return lambda m: m
+    from matc.run.presets import PRESETS
+    return PRESETS[preset].file_part
 
 
 def resolve_materials(manifest: Manifest, maps_of, materials=source_materials,

@@ -90,7 +90,7 @@ def run_bake(target: Target, root: str, *, place: Optional[Callable[[str], str]]
     packages = {kind: _escaped(place(in_root(root, path))) for kind, path in target.packages}
     res = api.bake_set(source, pattern, maps=[m for m, _ in target.set_maps],
                        materials=[target.material] if target.material else None, settings=settings,
-                       map_options=map_options, context=context, packages=packages)
+                       map_options=map_options, context=context, packages=packages, preset=o.get("preset"))
     status = res.exit_status()
     return Ran(status, res.diagnostics, res.imports, _set_bitmaps(res, source, target) if status == 0 else (),
                sources=res.sources)
@@ -108,15 +108,18 @@ def _set_bitmaps(res, source: str, target: Target) -> tuple:
     return tuple(sorted(p for p in source_bitmaps(source, None, mats).values() if isinstance(p, str)))
 
 
-def set_maps(wanted, kinds, material, side: str) -> tuple:
-    """The maps a set of ``wanted`` maps writes with packages of ``kinds``
-    ("gltf", "mtlx") for ``material`` (None: not known; it is then taken
-    not to displace): matc bake's own choice (matc.backends.packages)."""
+def set_maps(wanted, kinds, material, side: str, preset: Optional[str] = None) -> tuple:
+    """The maps a set of ``wanted`` maps writes with ``preset``'s (an engine's,
+    matc.run.presets) and packages of ``kinds`` ("gltf", "mtlx") for
+    ``material`` (None: not known; it is then taken not to displace): matc
+    bake's own choice (matc.run.set_run.set_layout's order)."""
     from matc.backends.packages import with_package_maps
     from matc.run.pbr import surface_lobes
+    from matc.run.presets import PRESETS
     from matc.run.set_run import displaced
-    return with_package_maps(tuple(wanted), [f"--{k}" for k in kinds],
-                             material is not None and displaced(material, side),
+    bumpy = material is not None and displaced(material, side)
+    asked = list(dict.fromkeys([*wanted, *(PRESETS[preset].maps_for(bumpy) if preset else ())]))
+    return with_package_maps(tuple(asked), [f"--{k}" for k in kinds], bumpy,
                              surface_lobes(material, side) if material is not None else ())
 
 
