@@ -224,6 +224,26 @@ def test_maps_share_their_subgraphs(monkeypatch):
     assert calls == {64 + 32: 1}
 
 
+def test_a_normals_ring_of_samples_rides_in_its_bands_walk(monkeypatch):
+    """A band whose pixels fill a tile (BAND_POINTS) leaves room for the normal's ring of samples, so the
+    ring is never a walk of its own (which cost as much again per band: a walk's work is mostly per fragment)."""
+    from matc.engines.bands import BAND_POINTS
+    from matc.ir.fragments import Noise
+    from matc.engines import evaluate as ev
+    walks = []
+    real = ev._Evaluator.fragment
+
+    def counting(self, fid, frag, vals):
+        if isinstance(frag, Noise):
+            walks.append(len(self.points["u"]))
+        return real(self, fid, frag, vals)
+    monkeypatch.setattr(ev._Evaluator, "fragment", counting)
+    monkeypatch.setenv("MATC_BAKE_THREADS", "1")
+    width = 128                             # BAND_POINTS // width rows would fill a tile without the ring
+    baked(NOISY, ["albedo", "normal"], n=width, samples=1)
+    assert walks and max(walks) <= BAND_POINTS and min(walks) > 4 * width, walks
+
+
 def test_pattern_writes_every_material(tmp_path):
     text = NOISY + "material second { output color(front: rgb(1, 0, 0)) }\n"
     res = matc.bake_set(matc.Source(text, "two.mat"), str(tmp_path / "{material}_{map}.png"), maps=["albedo"],

@@ -162,11 +162,22 @@ def set_band(plan: SetPlan, settings: BakeSettings, options: MapOptions, rows: t
     return out
 
 
+def band_points(plan: SetPlan, settings: BakeSettings) -> int:
+    """The points of a band's pixels: BAND_POINTS, or where a normal's ring of
+    samples goes with them, few enough rows that the ring fits in the same
+    tile of evaluate_tiled (a tile of the ring alone would be a second walk)."""
+    if plan.slope_root is None:
+        return BAND_POINTS
+    k, width = len(sample_offsets(settings.samples)), settings.width
+    rows = max(1, (BAND_POINTS - 2 * k * width) // (k * k * width + 2 * k))
+    return rows * width * settings.samples
+
+
 def set_bands(plan: SetPlan, settings: BakeSettings, options: MapOptions, *, threads: Optional[int] = None):
     """(first row, end row, {map: pixels}) top to bottom, bands on threads as bake_bands runs them."""
     band = functools.partial(set_band, plan, settings, options)     # pickles: band workers take it too
     # bake_bands hands an engine's band through unchanged for a colour bake: here a dict of maps
-    started = StartedEngine(ENGINE, ENGINE_NOTE, band, True, BAND_POINTS, [], process_safe=True)
+    started = StartedEngine(ENGINE, ENGINE_NOTE, band, True, band_points(plan, settings), [], process_safe=True)
     return bake_bands(plan.material, dataclasses.replace(settings, label="color"), plan.context,
                       threads=threads, started=started)
 
