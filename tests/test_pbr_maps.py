@@ -12,6 +12,7 @@ import pytest
 import matc
 from cli_support import matc as matc_cli
 from matc.engines.bands import BakeSettings
+from matc.srgb import srgb_encode
 
 ROOT = Path(__file__).resolve().parent.parent
 STDLIB = sorted(p for p in (ROOT / "matc" / "data" / "stdlib_materials").glob("*.mat") if p.name != "common.mat")
@@ -197,6 +198,36 @@ def test_presets_write_each_engines_maps_names_and_normals(tmp_path, name, files
             assert np.allclose(px, values, atol=1 / 255), (part, px[0, 0])
     normal = next(m for m in res.sets[0].maps if m.map == "normal")
     assert normal.metadata["matc:normal_convention"] == convention
+
+
+#: a quarter of the colour through a transparency: opacity 1 - 0.25 / (0.75 * 0.6 + 0.25)
+GLAZED = "rgb(0.6, 0.6, 0.6) * light() * 0.75 + transparency(ior: 1.5) * 0.25"
+
+
+@pytest.mark.parametrize("name, base, alpha", [("unity-urp", "BaseMap", True), ("unity-hdrp", "BaseMap", True),
+                                               ("godot", "albedo", True), ("unreal", "BC", False),
+                                               ("gltf", "base_color", False)])
+def test_opacity_goes_into_the_base_maps_alpha_where_the_engine_reads_it(tmp_path, name, base, alpha):
+    """Unity's Lit base map and Godot's albedo take opacity in their alpha, linear under sRGB colour, where the
+    material transmits; Unreal and glTF (opacity and transmission of their own) keep an RGB base colour."""
+    res = matc.bake_set(_material(GLAZED), str(tmp_path / "{map}.png"), maps=(), preset=name,
+                        settings=BakeSettings(width=4, height=4, samples=1))
+    assert res.ok, res.diagnostics
+    spec, px = _read(tmp_path / f"{base}.png")
+    assert spec.nchannels == (4 if alpha else 3)
+    assert spec.get_string_attribute("oiio:ColorSpace") == "srgb_rec709_scene"
+    rgb = (0.45 + 0.25) / 1.0       # the base colour: light's 0.45 and the transmitted 0.25
+    assert np.allclose(px[..., :3], srgb_encode(rgb), atol=1 / 255)
+    if alpha:
+        assert np.allclose(px[..., 3], 1 - 0.25 / 0.7, atol=1 / 255)         # opacity, not sRGB-encoded
+    assert res.sets[0].maps[0].map == ("base_color_opacity" if alpha else "base_color")
+
+
+def test_an_opaque_material_keeps_an_rgb_base_map(tmp_path):
+    res = matc.bake_set(_material("rgb(0.6, 0.6, 0.6) * light()"), str(tmp_path / "{map}.png"), maps=(),
+                        preset="unity-urp", settings=BakeSettings(width=4, height=4, samples=1))
+    assert res.ok, res.diagnostics
+    assert _read(tmp_path / "BaseMap.png")[0].nchannels == 3
 
 
 def test_directx_normals_flip_green(tmp_path):

@@ -118,9 +118,10 @@ def set_maps(wanted, kinds, material, side: str, preset: Optional[str] = None) -
     from matc.run.presets import PRESETS
     from matc.run.set_run import displaced
     bumpy = material is not None and displaced(material, side)
-    asked = list(dict.fromkeys([*wanted, *(PRESETS[preset].maps_for(bumpy) if preset else ())]))
-    return with_package_maps(tuple(asked), [f"--{k}" for k in kinds], bumpy,
-                             surface_lobes(material, side) if material is not None else ())
+    lobes = surface_lobes(material, side) if material is not None else frozenset()
+    asked = list(dict.fromkeys([*wanted, *(PRESETS[preset].maps_for(bumpy, "transmission" in lobes)
+                                           if preset else ())]))
+    return with_package_maps(tuple(asked), [f"--{k}" for k in kinds], bumpy, lobes)
 
 
 def scratch_place(scratch: str) -> Callable[[str], str]:

@@ -58,7 +58,7 @@ class _Progress:
 @click.option("--map", "maps", multiple=True, metavar="MAP",
               help="A map of the texture set to write (repeatable): color, albedo, normal, height, "
                    "reflection, base_color, metallic, roughness, specular, transmission, ior, opacity, the packed "
-                   "orm, hdrp_mask or urp_metallic, or an output label; all from one evaluation "
+                   "orm, hdrp_mask, urp_metallic or base_color_opacity, or an output label; all from one evaluation "
                    "(matc-bake(1), TEXTURE SETS).")
 @click.option("--preset", type=click.Choice(list(PRESETS)),
               help="The maps an engine's material takes, its packed mask among them, in its normal convention "

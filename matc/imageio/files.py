@@ -29,7 +29,7 @@ ROLES = ("color", "data")
 MAP_ROLES = {"color": "color", "albedo": "color", "reflection": "data", "height": "data", "normal": "data",
              "displacement": "data", "base_color": "color", "specular": "color", "metallic": "data",
              "roughness": "data", "transmission": "data", "ior": "data", "opacity": "data", "orm": "data",
-             "hdrp_mask": "data", "urp_metallic": "data"}
+             "hdrp_mask": "data", "urp_metallic": "data", "base_color_opacity": "color"}
 
 
 def map_role(name: str) -> str:
@@ -147,6 +147,8 @@ def to_file_values(px: np.ndarray, encoding: Encoding) -> np.ndarray:
     with np.errstate(all="ignore"):
         if encoding.srgb:
             v = srgb_encode(px)
+            if px.shape[-1] == 4:   # a colour's alpha (opacity) is linear: PNG's and every importer's
+                v[..., 3] = np.clip(np.nan_to_num(px[..., 3].astype(np.float64), nan=0.0), 0.0, 1.0)
         else:
             v = np.clip(np.nan_to_num(px.astype(np.float64), nan=0.0), 0.0, 1.0)
         return np.floor(v * top + 0.5).astype(np.dtype(encoding.pixel_type))

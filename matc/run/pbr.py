@@ -37,6 +37,7 @@ S = |A| + |M| + |T| (what a metallic-roughness base colour is made of):
     orm           (1, roughness, metallic): no fragment defines occlusion
     hdrp_mask     (metallic, 1, 1, 1 - roughness): HDRP's mask map
     urp_metallic  (metallic, metallic, metallic, 1 - roughness)
+    base_color_opacity  (base_color, opacity): Unity's base map, Godot's albedo
 """
 from __future__ import annotations
 
@@ -54,7 +55,7 @@ from matc.semantics.table import meaning
 #: Maps of one channel, of three (a colour) and of four (packed with smoothness in A).
 _SCALAR = ("metallic", "roughness", "transmission", "ior", "opacity")
 _RGB = ("base_color", "specular", "orm")
-_RGBA = ("hdrp_mask", "urp_metallic")
+_RGBA = ("hdrp_mask", "urp_metallic", "base_color_opacity")
 DERIVED_MAPS = ("base_color", "specular", *_SCALAR, "orm", *_RGBA)
 #: The maps whose values go above 1 (an integer file would clip them).
 ABOVE_ONE = ("ior",)
@@ -169,13 +170,20 @@ def _tint(p: LobePixels) -> np.ndarray:
         return np.where(top > 0, np.abs(p.r) / top, 1.0).astype(p.dtype)
 
 
+def _base_color(p: LobePixels) -> np.ndarray:
+    return p._once("base_color", lambda: (p.a + p.metal() + p.t + (p.metallic() * p.dielectric())[..., None])
+                   .astype(p.dtype))
+
+
 FORMULAS = {
     "metallic": lambda p: p.metallic()[..., None],
     "roughness": lambda p: p.roughness()[..., None],
     "transmission": lambda p: p.transmission()[..., None],
     "opacity": lambda p: (1 - p.transmission())[..., None],
     "ior": lambda p: p.blend(2, ("transmission",), DEFAULT_IOR)[..., None],
-    "base_color": lambda p: (p.a + p.metal() + p.t + (p.metallic() * p.dielectric())[..., None]).astype(p.dtype),
+    "base_color": _base_color,
+    # opacity in the base colour's alpha, where Unity's Lit and Godot's material read it (matc.run.presets)
+    "base_color_opacity": lambda p: np.concatenate([_base_color(p), (1 - p.transmission())[..., None]], axis=-1),
     "specular": _tint,
     "orm": lambda p: _stack(np.ones_like(p.metallic()), p.roughness(), p.metallic()),
     "hdrp_mask": lambda p: _stack(p.metallic(), np.ones_like(p.metallic()), np.ones_like(p.metallic()),

@@ -213,8 +213,9 @@ def set_layout(pattern: Optional[str], mats: list, maps: list, packages: tuple, 
     kinds = [option for option, _ in packages]
 
     def wanted(m) -> list:
-        asked = [*maps, *(chosen.maps_for(displaced(m, side)) if chosen else ())]
-        return list(with_package_maps(list(dict.fromkeys(asked)), kinds, displaced(m, side), surface_lobes(m, side)))
+        lobes = surface_lobes(m, side)
+        asked = [*maps, *(chosen.maps_for(displaced(m, side), "transmission" in lobes) if chosen else ())]
+        return list(with_package_maps(list(dict.fromkeys(asked)), kinds, displaced(m, side), lobes))
     maps_of = {m.name: wanted(m) for m in mats}
     packaged = package_outputs(packages, [m.name for m in mats])
     if packages and pattern is None:
