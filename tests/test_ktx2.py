@@ -250,3 +250,20 @@ def test_a_set_whose_bake_fails_encodes_nothing_and_keeps_its_error(tmp_path, mo
                         settings=matc.BakeSettings(width=32, height=32, samples=1))
     assert [d.message for d in res.diagnostics if d.code == "E900"] == ["the bake stopped here"]
     assert encoded == [] and os.listdir(tmp_path) == []
+
+
+@pytest.mark.ktx
+def test_a_base_maps_opacity_alpha_stays_linear_down_its_levels(tmp_path):
+    """unity-urp's BaseMap of a material that transmits: RGB sRGB, A the opacity, linear in every level (the
+    levels are made in linear light: decoding the alpha as sRGB darkened it level by level)."""
+    needs_pyktx()
+    src = tmp_path / "glaze.mat"
+    src.write_text("material glaze { output color(front: rgb(0.6, 0.6, 0.6) * light() * 0.75 "
+                   "+ transparency(ior: 1.5) * 0.25) }\n")
+    r = matc("bake", str(src), "--preset", "unity-urp", "--size", "16", "--samples", "1", "-q", "-o",
+             str(tmp_path / "{map}.ktx2"), text=True)
+    assert r.returncode == 0, r.output
+    opacity = round((1 - 0.25 / 0.7) * 255)
+    for level in range(5):
+        px = decoded(tmp_path / "BaseMap.ktx2", level)[-1]
+        assert np.abs(px[..., 3].astype(int) - opacity).max() <= 2, (level, px[0, 0])

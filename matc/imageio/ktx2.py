@@ -106,12 +106,17 @@ class Ktx2Writer:
         (the base is never held as floats: 12 bytes a texel)."""
         ramp = np.arange(256, dtype=np.float64) / 255.0
         decode = (srgb_decode_array(ramp) if self.encoding.srgb else ramp).astype(np.float32)
+        alpha = ramp.astype(np.float32)                      # a colour's alpha is linear (to_file_values)
         out = np.empty((height, width, self.base.shape[2]), np.float32)
         step = max(1, STRIP_TEXELS // (2 * self.width))      # rows of level 1 a strip
         for r0 in range(0, height, step):
             r1 = min(height, r0 + step)
             below = self.height if r1 == height else 2 * r1  # the last row of an odd side takes three
-            out[r0:r1] = halve(decode[self.base[2 * r0:below]], width, r1 - r0)
+            strip = self.base[2 * r0:below]
+            texels = decode[strip]
+            if self.base.shape[2] == 4:
+                texels[..., 3] = alpha[strip[..., 3]]
+            out[r0:r1] = halve(texels, width, r1 - r0)
         return out
 
     def levels(self) -> list:
