@@ -178,10 +178,11 @@ def _basisu_package(tmp_path, suffix):
 def test_gltf_textures_reach_ktx2_images_through_khr_texture_basisu(tmp_path):
     doc = json.loads(_basisu_package(tmp_path, ".gltf").read_text())
     assert doc["extensionsUsed"] == doc["extensionsRequired"] == ["KHR_texture_basisu"]
-    # marble's polish reflects: its package takes the base colour and the ORM map (matc.run.pbr).
-    assert [i["mimeType"] for i in doc["images"]] == ["image/ktx2"] * 3
-    assert [i["uri"] for i in doc["images"]] == ["marble_base_color.ktx2", "marble_orm.ktx2", "marble_normal.ktx2"]
-    assert [t["extensions"]["KHR_texture_basisu"]["source"] for t in doc["textures"]] == [0, 1, 2]
+    # marble's polish is a dielectric's, one roughness everywhere: its package takes the base colour, with
+    # metallic 0 and roughness 0.05 as factors (matc.run.pbr), and the normal map.
+    assert [i["mimeType"] for i in doc["images"]] == ["image/ktx2"] * 2
+    assert [i["uri"] for i in doc["images"]] == ["marble_base_color.ktx2", "marble_normal.ktx2"]
+    assert [t["extensions"]["KHR_texture_basisu"]["source"] for t in doc["textures"]] == [0, 1]
     assert all("source" not in t for t in doc["textures"])     # no core fallback: the extension is required
 
 
@@ -207,7 +208,7 @@ def test_khronos_validator_finds_no_error_and_only_its_missing_basisu_support(tm
     from test_packages import _validator_report
     issues = _validator_report(_basisu_package(tmp_path, suffix))["issues"]
     assert issues["numErrors"] == 0, issues["messages"]
-    assert sorted((m["code"], m["severity"], m["pointer"]) for m in issues["messages"]) == unsupported_basisu(3)
+    assert sorted((m["code"], m["severity"], m["pointer"]) for m in issues["messages"]) == unsupported_basisu(2)
 
 
 @pytest.mark.ktx
@@ -249,3 +250,20 @@ def test_a_set_whose_bake_fails_encodes_nothing_and_keeps_its_error(tmp_path, mo
                         settings=matc.BakeSettings(width=32, height=32, samples=1))
     assert [d.message for d in res.diagnostics if d.code == "E900"] == ["the bake stopped here"]
     assert encoded == [] and os.listdir(tmp_path) == []
+
+
+@pytest.mark.ktx
+def test_a_base_maps_opacity_alpha_stays_linear_down_its_levels(tmp_path):
+    """unity-urp's BaseMap of a material that transmits: RGB sRGB, A the opacity, linear in every level (the
+    levels are made in linear light: decoding the alpha as sRGB darkened it level by level)."""
+    needs_pyktx()
+    src = tmp_path / "glaze.mat"
+    src.write_text("material glaze { output color(front: rgb(0.6, 0.6, 0.6) * light() * 0.75 "
+                   "+ transparency(ior: 1.5) * 0.25) }\n")
+    r = matc("bake", str(src), "--preset", "unity-urp", "--size", "16", "--samples", "1", "-q", "-o",
+             str(tmp_path / "{map}.ktx2"), text=True)
+    assert r.returncode == 0, r.output
+    opacity = round((1 - 0.25 / 0.7) * 255)
+    for level in range(5):
+        px = decoded(tmp_path / "BaseMap.ktx2", level)[-1]
+        assert np.abs(px[..., 3].astype(int) - opacity).max() <= 2, (level, px[0, 0])

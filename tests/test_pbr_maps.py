@@ -12,12 +12,18 @@ import pytest
 import matc
 from cli_support import matc as matc_cli
 from matc.engines.bands import BakeSettings
+from matc.srgb import srgb_encode
 
 ROOT = Path(__file__).resolve().parent.parent
 STDLIB = sorted(p for p in (ROOT / "matc" / "data" / "stdlib_materials").glob("*.mat") if p.name != "common.mat")
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
 SCALARS = ("metallic", "roughness", "transmission", "ior", "opacity")
+#: A dielectric's most head-on reflectance (matc-bake(1), metallic): an index of 2's, ((2 - 1) / (2 + 1))^2.
+F0 = 1 / 9
+#: metallic and roughness of mix(0.8 light, 0.8 reflection of fall-off 0.4, 0.25): the reflection's 0.2
+#: less a dielectric's F0 of it is metal, over the light's 0.6
+M, R = (0.2 - F0) / (0.8 - F0), 0.4
 
 
 def _baked(source, maps, n=4, **kw):
@@ -39,9 +45,19 @@ HAND_WORKED = [
     # a pure light term: a rough dielectric, no reflection (a white tint)
     ("rgb(0.2, 0.4, 0.6) * light(direct_and_ambient)",
      dict(metallic=0, roughness=1, transmission=0, opacity=1, base_color=(0.2, 0.4, 0.6), specular=(1, 1, 1))),
-    # a 50/50 mix of a grey light term and a grey reflection
+    # a 50/50 mix of a grey light term and a grey reflection: a dielectric's F0 of the reflection's 0.4 is
+    # dielectric specular, the rest is metal
     ("mix(rgb(0.8, 0.8, 0.8) * light(), reflection(falloff: 0.4) * rgb(0.8, 0.8, 0.8), 0.5)",
-     dict(metallic=0.5, roughness=0.4, transmission=0, base_color=(0.8, 0.8, 0.8))),
+     dict(metallic=(0.4 - F0) / (0.8 - F0), roughness=0.4, transmission=0,
+          base_color=(0.8 - F0 + F0 * (0.4 - F0) / (0.8 - F0),) * 3)),
+    # a clear coat: an untinted reflection, 0.06 head-on, over red paint: a dielectric, the paint its base colour
+    ("mix(rgb(0.45, 0.01, 0.02) * light(), reflection(falloff: 0.0), 0.06)",
+     dict(metallic=0, roughness=0, base_color=(0.423, 0.0094, 0.0188), specular=(1, 1, 1))),
+    # steel: an untinted reflection brighter head-on than any dielectric's is a metal's
+    ("reflection(falloff: 0.3) * 0.6", dict(metallic=1, roughness=0.3, base_color=(0.6, 0.6, 0.6))),
+    # glass: a Fresnel-weighted reflection, 0.04 head-on, over a transparency: all transmitted, no metal
+    ("mix(transparency(falloff: 0.05, ior: 1.5), reflection(falloff: 0.02), 0.04)",
+     dict(metallic=0, transmission=1, opacity=0, ior=1.5, base_color=(0.96, 0.96, 0.96))),
     # a transparency of index 1.5: all transmitted
     ("transparency(falloff: 0.1, ior: 1.5)",
      dict(metallic=0, roughness=0.1, transmission=1, opacity=0, ior=1.5, base_color=(1, 1, 1))),
@@ -69,7 +85,7 @@ def test_packed_maps_hold_their_channels():
     px = _baked(_material("mix(rgb(0.8, 0.8, 0.8) * light(), reflection(falloff: 0.4) * 0.8, 0.25)"),
                 ["orm", "hdrp_mask", "urp_metallic", "metallic", "roughness"]).pixels["m"]
     m, r = px["metallic"][..., 0], px["roughness"][..., 0]
-    assert np.allclose(m, 0.25) and np.allclose(r, 0.4)
+    assert np.allclose(m, M) and np.allclose(r, 0.4)
     assert np.allclose(px["orm"], np.stack([np.ones_like(m), r, m], -1))
     assert np.allclose(px["hdrp_mask"], np.stack([m, np.ones_like(m), np.ones_like(m), 1 - r], -1))
     assert np.allclose(px["urp_metallic"], np.stack([m, m, m, 1 - r], -1))
@@ -93,13 +109,14 @@ def test_stdlib_maps_follow_the_documented_formulas(path):
                         settings=BakeSettings(width=4, height=4, samples=1))
     assert res.ok, res.diagnostics
     for px in res.pixels.values():
-        a, r = px["albedo"], px["reflection"]
-        t = px["base_color"] - a - r
-        mag = [np.abs(x).mean(-1) for x in (a, r, t)]
+        a, r, metallic = px["albedo"], px["reflection"], px["metallic"]
+        d = np.clip(r.min(-1, keepdims=True), 0, F0)        # the dielectric specular, the rest metal
+        t = px["base_color"] - a - (r - d) - metallic * d
+        mag = [np.abs(x).mean(-1) for x in (a, r - d, t)]
         s = sum(mag)
-        metallic = np.where(s > 0, mag[1] / np.where(s > 0, s, 1), 0)
+        want = np.where(s > 0, mag[1] / np.where(s > 0, s, 1), 0)
         transmission = np.where(s > 0, mag[2] / np.where(s > 0, s, 1), 0)
-        assert np.allclose(px["metallic"][..., 0], np.clip(metallic, 0, 1), atol=1e-5)
+        assert np.allclose(metallic[..., 0], np.clip(want, 0, 1), atol=1e-5)
         assert np.allclose(px["transmission"][..., 0], np.clip(transmission, 0, 1), atol=1e-5)
         assert np.allclose(px["opacity"][..., 0], 1 - px["transmission"][..., 0])
         assert np.all((px["roughness"] >= 0) & (px["roughness"] <= 1))
@@ -115,7 +132,7 @@ def test_packed_maps_channel_order_read_back(tmp_path, ext, bits):
     res = matc.bake_set(source, str(tmp_path / f"{{map}}{ext}"), maps=["orm", "hdrp_mask", "urp_metallic"],
                         settings=BakeSettings(width=4, height=4, samples=1, bits=bits))
     assert res.ok, res.diagnostics
-    m, r = 0.25, 0.4
+    m, r = M, 0.4
     want = {"orm": (1, r, m), "hdrp_mask": (m, 1, 1, 1 - r), "urp_metallic": (m, m, m, 1 - r)}
     for name, values in want.items():
         raw = oiio.ImageSpec()
@@ -136,7 +153,6 @@ BUMPY = """material bumpy {
     output displacement(front: u * 0.5)
 }
 """
-M, R = 0.25, 0.4
 #: preset -> {file's {map} part: (the map, its channels' values; None: not constant)}, and the normal's convention
 PRESET_FILES = [
     ("gltf", {"base_color": (3, None), "orm": (3, (1, R, M)), "normal": (3, None)}, "opengl"),
@@ -184,6 +200,36 @@ def test_presets_write_each_engines_maps_names_and_normals(tmp_path, name, files
     assert normal.metadata["matc:normal_convention"] == convention
 
 
+#: a quarter of the colour through a transparency: opacity 1 - 0.25 / (0.75 * 0.6 + 0.25)
+GLAZED = "rgb(0.6, 0.6, 0.6) * light() * 0.75 + transparency(ior: 1.5) * 0.25"
+
+
+@pytest.mark.parametrize("name, base, alpha", [("unity-urp", "BaseMap", True), ("unity-hdrp", "BaseMap", True),
+                                               ("godot", "albedo", True), ("unreal", "BC", False),
+                                               ("gltf", "base_color", False)])
+def test_opacity_goes_into_the_base_maps_alpha_where_the_engine_reads_it(tmp_path, name, base, alpha):
+    """Unity's Lit base map and Godot's albedo take opacity in their alpha, linear under sRGB colour, where the
+    material transmits; Unreal and glTF (opacity and transmission of their own) keep an RGB base colour."""
+    res = matc.bake_set(_material(GLAZED), str(tmp_path / "{map}.png"), maps=(), preset=name,
+                        settings=BakeSettings(width=4, height=4, samples=1))
+    assert res.ok, res.diagnostics
+    spec, px = _read(tmp_path / f"{base}.png")
+    assert spec.nchannels == (4 if alpha else 3)
+    assert spec.get_string_attribute("oiio:ColorSpace") == "srgb_rec709_scene"
+    rgb = (0.45 + 0.25) / 1.0       # the base colour: light's 0.45 and the transmitted 0.25
+    assert np.allclose(px[..., :3], srgb_encode(rgb), atol=1 / 255)
+    if alpha:
+        assert np.allclose(px[..., 3], 1 - 0.25 / 0.7, atol=1 / 255)         # opacity, not sRGB-encoded
+    assert res.sets[0].maps[0].map == ("base_color_opacity" if alpha else "base_color")
+
+
+def test_an_opaque_material_keeps_an_rgb_base_map(tmp_path):
+    res = matc.bake_set(_material("rgb(0.6, 0.6, 0.6) * light()"), str(tmp_path / "{map}.png"), maps=(),
+                        preset="unity-urp", settings=BakeSettings(width=4, height=4, samples=1))
+    assert res.ok, res.diagnostics
+    assert _read(tmp_path / "BaseMap.png")[0].nchannels == 3
+
+
 def test_directx_normals_flip_green(tmp_path):
     src = tmp_path / "ramp.mat"
     src.write_text('material ramp { v = geometry("map_v", "map_v", "map_v")\n'
@@ -196,6 +242,14 @@ def test_directx_normals_flip_green(tmp_path):
         greens[name] = _read(tmp_path / f"{name}_{'N' if name == 'unreal' else 'normal'}.png")[1][..., 1]
     assert np.all(greens["gltf"] < 0.45)            # the height rises up v: the normal leans to -v
     assert np.allclose(greens["unreal"], 1 - greens["gltf"], atol=1 / 255)
+
+
+def test_the_preset_choice_is_the_presets_table():
+    """--preset's choices are matc.run.presets.PRESETS' names, in its order (one definition)."""
+    from matc.commands.bake_cmd import command
+    from matc.run.presets import PRESETS
+    option = next(p for p in command.params if p.name == "preset")
+    assert list(option.type.choices) == list(PRESETS)
 
 
 def test_an_unknown_preset_is_refused():
