@@ -30,7 +30,8 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from matc import ir, noise  # noqa: E402
-from matc.engines.bands import BakeSettings, bake_array, bake_to_file  # noqa: E402
+from matc.engines.bands import BakeSettings, bake_array
+from matc.run.set_baker import bake_to_file  # noqa: E402
 from matc.compiler import compile_paths  # noqa: E402
 from matc.ir.context import BakeContext  # noqa: E402
 from matc.engines.evaluate import evaluate, output_root, plane_points  # noqa: E402

@@ -52,7 +52,8 @@ def main() -> int:
     args = ap.parse_args()
 
     import numpy as np
-    from matc.engines.bands import BakeSettings, bake_array, bake_to_file, encoding_of
+    from matc.engines.bands import BakeSettings, bake_array
+    from matc.run.set_baker import bake_to_file, map_encoding
     from matc.imageio.files import ImageWriter
     from matc.cli import main as cli_main
     from matc.compiler import compile_paths
@@ -131,7 +132,7 @@ def main() -> int:
                         m, BakeSettings(width=side, height=side, engine=eng), out, ctx))
 
             def write_only():
-                w = ImageWriter(out, out, encoding_of(s, "exr"), s.channels, n, n, {})
+                w = ImageWriter(out, out, map_encoding(out, s.role, s), s.channels, n, n, {})
                 w.write(0, n, num)
                 w.close()
             timed("EXR write alone (half, zip)", write_only)

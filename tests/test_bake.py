@@ -10,7 +10,9 @@ import OpenImageIO as oiio
 import pytest
 
 from matc.engines import bands as bake
-from matc.engines.bands import BakeSettings, bake_array, bake_to_file
+from matc.engines.bands import BakeSettings, bake_array
+from matc.run.set_baker import bake_to_file
+from matc.imageio.files import file_kind
 from matc.ir.context import BakeContext
 from cli_support import matc
 from matc.diagnostics import MatcError
@@ -153,7 +155,7 @@ def test_unknown_engine_and_bad_settings_are_usage_errors():
         with pytest.raises(MatcError):
             bake.check_settings(s)
     with pytest.raises(MatcError):
-        bake.file_kind("x.jpg")
+        file_kind("x.jpg")
 
 
 # --------------------------------------------------------------------------- CLI

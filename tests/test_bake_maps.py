@@ -261,9 +261,41 @@ def test_a_failing_map_leaves_no_file_of_the_set(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m_normal.png"]
 
 
-def test_gl_engine_is_refused_for_a_set():
-    res = matc.bake_set(matc.Source(NOISY, "m.mat"), None, maps=["albedo"], settings=small(engine="gl"))
-    assert res.exit_status() == 2 and "numpy" in res.diagnostics[0].message
+def gl_or_skip():
+    from matc.engines.gl_compute import gl_refusal
+    why = gl_refusal()
+    if why is not None:
+        pytest.skip(why)
+
+
+def bits(a):
+    return np.ascontiguousarray(a).view(np.uint32)
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("samples", [1, 4])
+def test_a_set_bakes_on_gl_to_numpys_bits(samples):
+    """A set on gl (once refused: a shader per root, the colour, the albedo variant and
+    the lobe weights each an output of their own) is numpy's set to the bit, the normal's
+    slope numpy's on any engine; the compute form at 1 sample, the points form at 4."""
+    gl_or_skip()
+    maps = ["color", "albedo", "roughness", "orm", "normal", "height"]
+    want = baked(NOISY, maps, n=12, samples=samples, engine="numpy", context=LIGHTS)
+    got = baked(NOISY, maps, n=12, samples=samples, engine="gl", context=LIGHTS)
+    assert want.engine.startswith("numpy") and got.engine.startswith("gl (")
+    for name in maps:
+        assert np.array_equal(bits(got.pixels["m"][name]), bits(want.pixels["m"][name])), name
+
+
+def test_a_single_bake_of_any_map_is_the_sets_map():
+    """--label takes every map of a set (once E701 for all but output labels): a single
+    bake is a set of one map, the same pixels as that map of a larger set."""
+    want = baked(NOISY, ["albedo", "roughness", "height"], context=LIGHTS).pixels["m"]
+    for name in ("albedo", "roughness", "height"):
+        single = matc.bake_texture(matc.Source(NOISY, "m.mat"), settings=small(label=name), context=LIGHTS)
+        assert single.ok and np.array_equal(single.pixels, want[name]), (name, single.diagnostics)
+    lacks = matc.bake_texture(matc.Source(NOISY, "m.mat"), settings=small(label="nosuch"))
+    assert [d.code for d in lacks.diagnostics] == ["E701"]      # neither a label nor a map: as it always was
 
 
 def cli(*args, cwd):

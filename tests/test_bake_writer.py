@@ -10,7 +10,9 @@ import pytest
 
 from matc.diagnostics import MatcError
 from matc.engines import bands as bake
-from matc.engines.bands import BakeSettings, bake_array, bake_to_file, metadata
+from matc.engines.bands import BakeSettings, bake_array
+from matc.run.set_baker import bake_to_file, map_encoding
+from matc.imageio.files import metadata
 from matc.ir.context import BakeContext
 from matc.imageio.files import ImageWriter
 
@@ -30,7 +32,7 @@ def serial_file(path, m, settings, kind, engine):
     """The file as one thread writes it: all the pixels, then the write."""
     px = bake_array(m, settings)
     meta = metadata(m, settings, BakeContext(), None, engine)
-    w = ImageWriter(str(path), str(path), bake.encoding_of(settings, kind), settings.channels, settings.width,
+    w = ImageWriter(str(path), str(path), map_encoding(f"x.{kind}", settings.role, settings), settings.channels, settings.width,
                     settings.height, meta)
     for y0 in range(0, settings.height, 3):
         w.write(y0, min(settings.height, y0 + 3), px[y0:y0 + 3])

@@ -23,7 +23,8 @@ from matc.frontend.loader import load_source
 from matc.ir import fragments as ir
 from matc.ir.graph import same_graph
 from matc.passes import run_pipeline
-from matc.engines.bands import BakeSettings, bake_array, bake_to_file
+from matc.engines.bands import BakeSettings, bake_array
+from matc.run.set_baker import bake_to_file
 from matc.imageio.files import REC709_CHROMATICITIES
 from matc.imageio.read import srgb_to_linear
 from matc.run.preview import srgb_bytes

@@ -24,7 +24,8 @@ from matc.engines import registry as engines
 from matc.imageio import files as image_files
 
 from matc.engines import noise
-from matc.engines.bands import BakeSettings, bake_array, bake_to_file, resolve_engine
+from matc.engines.bands import BakeSettings, bake_array, resolve_engine
+from matc.run.set_baker import bake_to_file
 from matc.compiler import compile_paths
 from matc.diagnostics import MatcError
 

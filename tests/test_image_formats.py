@@ -12,7 +12,8 @@ import pytest
 from cli_support import matc
 from matc.diagnostics import MatcError
 from matc.frontend.loader import load_source
-from matc.engines.bands import BakeSettings, bake_array, bake_to_file
+from matc.engines.bands import BakeSettings, bake_array
+from matc.run.set_baker import bake_to_file
 from matc.imageio.files import choose_encoding, file_kind
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

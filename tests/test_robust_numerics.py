@@ -410,7 +410,8 @@ _BOUNDED = """
 import resource, sys
 resource.setrlimit(resource.RLIMIT_AS, ({limit}, {limit}))
 from matc.compiler import compile_paths
-from matc.engines.bands import BakeSettings, bake_to_file
+from matc.engines.bands import BakeSettings
+from matc.run.set_baker import bake_to_file
 m = compile_paths([sys.argv[1]]).program.materials[0]
 class Enough(Exception):
     pass

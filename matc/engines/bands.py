@@ -5,8 +5,9 @@ The plane is evaluated in bands of whole pixel rows, each small enough
 size: a band is evaluated, box-filtered over its samples and handed to a
 writer thread that encodes it as scanlines while the next bands are evaluated
 (at most two bands wait for it), so a 16384 x 16384 bake never holds the
-image.  Files are written through ``matc.system.atomic``: an interrupted or failed
-bake leaves no partial file (and any earlier file stays as it was).
+image.  Files are the run layer's (matc.run.set_baker: a single bake is a
+texture set of one map), written through ``matc.system.atomic``: an
+interrupted or failed bake leaves no partial file.
 
 Engines: ``ENGINES`` maps a name to a function
 
@@ -47,11 +48,10 @@ from typing import Callable, Iterator, Optional
 import numpy as np
 
 from matc.engines import registry as engines, workers
-from matc.system.atomic import atomic_path
 from matc.ir.context import BakeContext
 from matc.diagnostics import MatcError, diag
 from matc.display import display
-from matc.imageio.files import BehindWriter, Encoding, ImageWriter, choose_encoding, file_kind, map_role, metadata
+from matc.imageio.files import map_role
 from matc.engines.evaluate import evaluate_roots, image_size_problems, output_root, plane_points, sample_offsets
 from matc.ir.fragments import Material
 
@@ -442,94 +442,3 @@ def bake_array(material: Material, settings: BakeSettings, context: Optional[Bak
     for y0, y1, px in bake_bands(material, settings, context, band_points=band_points):
         out[y0:y1] = px
     return out
-
-
-class _Constancy:
-    """Tracks whether every pixel so far equals the first (NaN equals NaN)."""
-
-    def __init__(self):
-        self.first = None
-        self.constant = True
-
-    def add(self, px: np.ndarray):
-        if not self.constant:
-            return
-        if self.first is None:
-            self.first = px[0, 0].copy()
-        f = self.first
-        same = (px == f) | (np.isnan(px) & np.isnan(f))
-        self.constant = bool(same.all())
-
-    def value(self) -> Optional[tuple]:
-        return tuple(float(x) for x in self.first) if self.constant and self.first is not None else None
-
-
-# --------------------------------------------------------------------------- files
-
-
-def encoding_of(settings: BakeSettings, kind: str) -> Encoding:
-    """The encoding of a ``kind`` file of this bake (image_files.choose_encoding)."""
-    return choose_encoding(kind, settings.role, bits=settings.bits, pixel_type=settings.pixel_type,
-                           compression=settings.compression, mipmap=settings.mipmap,
-                           size=(settings.width, settings.height))
-
-
-def bake_to_file(material: Material, settings: BakeSettings, path: str, context: Optional[BakeContext] = None,
-                 *, source_sha256: Optional[str] = None, progress: Optional[Callable[[int, int], None]] = None,
-                 band_points: Optional[int] = None, bands: Optional[tuple] = None,
-                 follow_links: bool = True) -> BakeResult:
-    """Bake to ``path`` (image_files.KINDS), atomically (``follow_links`` False
-    for a name made of a pattern: matc.system.atomic).  ``progress(rows_done,
-    rows_total)`` is called, on the calling thread, after each band is
-    evaluated (its write may still be under way).  With ``settings.shrink_constant``
-    a bake whose pixels are all equal is written as 1 x 1 (a .ktx2, of 4 x 4 blocks, whole).  ``bands``: (the
-    engine's name, its description, the bands top to bottom as bake_bands
-    yields them) computed elsewhere (matc build on a cluster) to write here."""
-    context = context or BakeContext()
-    check_settings(settings)
-    encoding = encoding_of(settings, file_kind(path))
-    t0 = time.perf_counter()
-    note = ""
-    if bands is None:
-        eng = start_engine(material, settings, context)
-        name, description, note = eng.name, eng.description, eng.note
-        computed = bake_bands(material, settings, context, band_points=band_points, started=eng)
-    else:
-        eng = None
-        name, description, computed = bands
-    meta = metadata(material, settings, context, source_sha256, description)
-    const = _Constancy()
-    # Imported before the write starts: inside it a signal raises Interrupted at
-    # any bytecode, and one raised while the binding builds its enums at import
-    # time aborts the process (nanobind "critical error") instead of unwinding.
-    import OpenImageIO  # noqa: F401
-    # atomic_path: E900 naming ``path`` for what cannot be written; the temporary
-    # file goes on any exception and on SIGTERM, SIGINT and SIGHUP.
-    try:
-        with atomic_path(path, follow_links=follow_links) as tmp:
-            w = ImageWriter(tmp, path, encoding, settings.channels, settings.width, settings.height, meta)
-            behind = BehindWriter(w)
-            try:
-                for y0, y1, px in computed:
-                    const.add(px)
-                    behind.write(y0, y1, px)
-                    if progress is not None:
-                        progress(y1, settings.height)
-                behind.finish()
-            except BaseException:
-                behind.abandon()
-                w.abandon()         # the file is discarded; its own errors do not matter
-                raise
-            w.close()
-            value = const.value()
-            width, height = settings.width, settings.height
-            if value is not None and settings.shrink_constant and (width, height) != (1, 1) and encoding.kind != "ktx2":
-                width = height = 1
-                w = ImageWriter(tmp, path, encoding, settings.channels, 1, 1,
-                                {**meta, "matc:shrunk_from": f"{settings.width}x{settings.height}"})
-                w.write(0, 1, np.asarray(value, dtype=settings.dtype).reshape(1, 1, -1))
-                w.close()
-    finally:
-        if eng is not None:
-            eng.close()     # bake_bands closes it too; closing twice is harmless
-    return BakeResult(path, width, height, settings.channels, value, time.perf_counter() - t0, name, note)

@@ -256,14 +256,29 @@ def _derived_map(name: str, material: Material, side: str, build: _Builder, lobe
                       inputs=tuple(weights.inputs), derive=weights.derived(name))
 
 
-def plan_set(material: Material, names, side: str, context: BakeContext) -> SetPlan:
+def _label_map(name: str, material: Material, side: str) -> PlannedMap:
+    """An output label's own value (displacement: its one-channel height), as a --label bake makes it."""
+    root = _root(material, name, side, name)
+    if name == "displacement":
+        return PlannedMap(name, "height", root, map_role(name), ("Y",))
+    return PlannedMap(name, "rgb", root, map_role(name), ("R", "G", "B"))
+
+
+def plan_set(material: Material, names, side: str, context: BakeContext, *, labels_first: bool = False) -> SetPlan:
     """The plan of maps ``names`` of ``material`` (MatcError: E901 for an
-    unknown map, E701 for a map whose output the material lacks)."""
+    unknown map, E701 for a map whose output the material lacks).
+    ``labels_first``: a single ``--label`` bake, where a name is the output of
+    that label when the material has one, and E701 when it is neither one
+    nor a defined map (the set's maps are always the defined ones)."""
     labels = {o.label for _, o in material.outputs()}
+    if labels_first:
+        labels |= {n for n in names if n not in DEFINED_MAPS}
     build = _Builder(material, context)
     maps, warnings, lobes = [], [], {}
     for name in dict.fromkeys(names):       # a map asked for twice is written once
-        if name in ("color", "albedo", "reflection"):
+        if labels_first and name in labels and name != "color":
+            maps.append(_label_map(name, material, side))
+        elif name in ("color", "albedo", "reflection"):
             maps.append(_colour_map(name, material, side, build, warnings))
         elif name in DERIVED_MAPS:
             maps.append(_derived_map(name, material, side, build, lobes, warnings))
@@ -272,9 +287,7 @@ def plan_set(material: Material, names, side: str, context: BakeContext) -> SetP
             maps.append(PlannedMap(name, "height", disp, map_role(name), ("Y",)) if name == "height"
                         else PlannedMap(name, "normal", disp, map_role(name), ("R", "G", "B")))
         elif name in labels:
-            root = _root(material, name, side, name)
-            maps.append(PlannedMap(name, "height", root, map_role(name), ("Y",)) if name == "displacement"
-                        else PlannedMap(name, "rgb", root, map_role(name), ("R", "G", "B")))
+            maps.append(_label_map(name, material, side))
         else:
             raise unknown_map_error(name, material)
     return build.plan(tuple(maps), warnings)

@@ -11,11 +11,10 @@ matc.diagnostics.exit_status for what it makes the exit status).
 """
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from typing import Callable, Optional, Sequence
 
-from matc.diagnostics import MatcError, Outcome
+from matc.diagnostics import MatcError, Outcome, diag
 from matc.run.inputs import (ContextOptions, choose_material, compile_source, guard_run, make_context,
                              resolve_scene, sha256, shipped_files, source_bitmaps)
 
@@ -58,83 +57,63 @@ class BakeJob:
     source_sha256: Optional[str]
 
 
-def tile_context(material, settings, context, diags: list):
-    """``context`` with the bake plane wrapped for ``material``'s output side:
-    its noise made periodic (matc.passes.tiling); W720 for what cannot tile and
-    W721 for what was adjusted go into ``diags``."""
-    from matc.passes.tiling import analyse_tiling
-    from matc.engines.evaluate import output_root
-    found = analyse_tiling(material, output_root(material, settings.label, settings.side), settings.side,
-                           context)
-    diags.extend(found.diagnostics)
-    return context.replace(noise_tiling=found.noise)
+def _single(source, out, settings, material, context, normal, view, input_format, progress,
+            follow_links: bool = True):
+    """The request of a single --label bake: a texture set of that one map (matc.run.set_run)."""
+    from matc.engines.bands import BakeSettings
+    from matc.run.maps import MapOptions
+    from matc.run.set_run import SetRequest
+    settings = settings or BakeSettings()
+    return SetRequest(out, (settings.label,), [material] if material else None, settings, MapOptions(),
+                      context or ContextOptions(), normal, view, input_format, progress, single=True,
+                      follow_links=follow_links)
+
+
+def _baked(got, out: Optional[str]) -> Baked:
+    """A single bake's result, of the set of one map that made it."""
+    from matc.engines.bands import BakeResult
+    res = Baked(diagnostics=got.diagnostics, material=got.materials[0] if got.materials else None,
+                imports=got.imports, shipped_bitmaps=got.shipped_bitmaps)
+    if res.material is None:
+        return res
+    res.sampling = got.sampling.get(res.material)
+    if res.material in got.pixels:
+        res.pixels = next(iter(got.pixels[res.material].values()))
+    baked = got.baked.get(res.material)
+    if baked is not None and baked.written is not None:
+        (sink,) = baked.sinks.values()
+        res.result = BakeResult(out, *sink.size, baked.written.maps[0].channels, sink.same.value(), baked.seconds,
+                                baked.engine, baked.note)
+    return res
 
 
 def prepare_bake(source, out: Optional[str] = None, *, settings=None, material: Optional[str] = None,
                  context: Optional[ContextOptions] = None, normal: Optional[str] = None,
                  view: Optional[str] = None, input_format: Optional[str] = None) -> tuple[Baked, Optional[BakeJob]]:
-    """Everything of :func:`bake_texture` before the pixels: compile, choose the
-    material, build and check the context.  The job is None when the result's
-    diagnostics say why it cannot bake."""
-    from matc.engines.bands import BakeSettings
-    settings = settings or BakeSettings()
-    options = context or ContextOptions()
-    got = Baked()
+    """Everything of :func:`bake_texture` before the pixels (matc build's
+    cluster bakes the bands): compile, choose the material, build, check and
+    tile the context, choose the samples.  The job is None when the result's
+    diagnostics say why it cannot bake; a map that is not an output label of
+    the material (albedo, a derived map) has no job: a cluster bakes labels."""
+    from matc.run.set_run import BakedSet, _prepare, plan_samples
+    req = _single(source, out, settings, material, context, normal, view, input_format, None)
+    got = BakedSet()
     try:
-        guard_run([out], [source], options)
-        scene = resolve_scene(options)
-        compiled = compile_source(source, scene, options, input_format, got.diagnostics,
-                                  [material] if material else None)
-        if compiled is None:
-            return got, None
-        got.imports = compiled.imports
-        mat = choose_material(compiled.materials, source, "bake")
-        got.material = mat.name
-        shipped = source_bitmaps(source, input_format, [mat])
-        got.shipped_bitmaps = shipped_files(shipped)
-        guard_run([out], [source], options, [*got.imports, *got.shipped_bitmaps])
-        ctx = make_context(scene, options, shipped, normal=normal, view=view)
-        job = _checked_job(got, mat, settings, ctx, out)
-        if job is not None and out is not None:
-            job = dataclasses.replace(job, source_sha256=sha256(source))
-        return got, job
+        prepared = _prepare(source, req, got)
+        if prepared is None:
+            return _baked(got, out), None
+        [(mat, plan)], layout = prepared
+        chosen = plan_samples(plan, req.settings, layout.files_of(mat.name), single=True)
+        if chosen.sampling is not None:
+            got.sampling[mat.name] = chosen.sampling
+        if plan.maps[0].kind not in ("rgb", "height") or plan.maps[0].name not in {o.label for _, o in
+                                                                                   mat.outputs()}:
+            raise MatcError([diag("E901", f"map '{plan.maps[0].name}' is not an output label of material "
+                                          f"'{mat.name}': bake it without a cluster")])
+        return _baked(got, out), BakeJob(plan.material, chosen, plan.context, sha256(source) if out else None)
     except MatcError as e:
         got.diagnostics.extend(e.diagnostics)
-    return got, None
-
-
-def _checked_job(got: Baked, mat, settings, ctx, out: Optional[str]) -> Optional[BakeJob]:
-    """The settings and the context checked against ``mat`` (None, with the
-    diagnostics in ``got``, when it reads what the context lacks), then tiled
-    and sampled as the settings ask."""
-    from matc.engines.bands import check_settings, encoding_of
-    from matc.engines.evaluate import check_context
-    from matc.imageio.files import file_kind
-    from matc.run.sampling import AUTO
-    auto = settings.samples == AUTO
-    check_settings(dataclasses.replace(settings, samples=1) if auto else settings)
-    kind = file_kind(out) if out is not None else None
-    if kind is not None:
-        encoding_of(settings, kind)             # a format/option combination that makes no sense
-    missing = check_context(mat, settings.label, settings.side, ctx)
-    if missing:
-        got.diagnostics.extend(missing)
-        return None
-    if settings.tileable:
-        ctx = tile_context(mat, settings, ctx, got.diagnostics)
-    if auto:
-        settings = choose_samples(mat, settings, ctx, kind)
-        got.sampling = settings.sampling
-    return BakeJob(mat, settings, ctx, None)
-
-
-def choose_samples(material, settings, context, kind: Optional[str]):
-    """``settings`` with samples chosen by measurement for a file of ``kind``
-    (matc.run.sampling; None: a bake to memory)."""
-    from matc.run import sampling
-    enc = sampling.encoding_for(kind, settings.bits, role=settings.role, pixel_type=settings.pixel_type)
-    choice = sampling.choose_samples(material, settings, context, enc)
-    return dataclasses.replace(settings, samples=choice.samples, sampling=choice)
+    return _baked(got, out), None
 
 
 def bake_texture(source, out: Optional[str] = None, *, settings=None, material: Optional[str] = None,
@@ -142,27 +121,18 @@ def bake_texture(source, out: Optional[str] = None, *, settings=None, material: 
                  view: Optional[str] = None, input_format: Optional[str] = None,
                  progress: Optional[Callable[[str, int, int], None]] = None, follow_links: bool = True) -> Baked:
     """Bake ``source``'s material (matc.engines.bands.BakeSettings ``settings``) over the
-    bake plane: to ``out`` (.exr, .png, .tif or .tx, atomically) or, when ``out`` is None,
-    to ``Baked.pixels``.  ``normal`` and ``view`` are X,Y,Z specs of the
+    bake plane: to ``out`` (.exr, .png, .tif, .tx or .ktx2, atomically) or, when ``out`` is None,
+    to ``Baked.pixels``.  ``settings.label`` is an output label of the material or
+    any map of a texture set (albedo, roughness...; matc-bake(1), MAPS): a single
+    bake is a texture set of one map (matc.run.set_run), on any engine.
+    ``normal`` and ``view`` are X,Y,Z specs of the
     plane's normal and the direction to the viewer.  ``progress(material,
     rows_done, rows_total)`` is called after each band of a file bake.
     ``follow_links`` False: ``out`` is a name made of a pattern (matc build),
     and a symlink there is replaced rather than written through."""
-    got, job = prepare_bake(source, out, settings=settings, material=material, context=context, normal=normal,
-                            view=view, input_format=input_format)
-    if job is None:
-        return got
-    from matc.engines.bands import bake_array, bake_to_file
-    try:
-        if out is None:
-            got.pixels = bake_array(job.material, job.settings, job.context)
-        else:
-            rows = (lambda done, total: progress(got.material, done, total)) if progress else None
-            got.result = bake_to_file(job.material, job.settings, out, job.context,
-                                      source_sha256=job.source_sha256, progress=rows, follow_links=follow_links)
-    except MatcError as e:
-        got.diagnostics.extend(e.diagnostics)
-    return got
+    from matc.run.set_run import run_request
+    req = _single(source, out, settings, material, context, normal, view, input_format, progress, follow_links)
+    return _baked(run_request(source, req), out)
 
 
 def render_preview(source, out: Optional[str] = None, *, settings=None, material: Optional[str] = None,

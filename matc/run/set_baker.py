@@ -5,8 +5,11 @@ A band evaluates the plan's roots at the pixels' samples in one walk of the
 set's material (shared subgraphs once), box-filters each, and, for a normal
 map, evaluates the displacement at the corners of the pixels' samples: the
 normal is the pixel's mean slope (central differences at +-1/2 sample, see
-:func:`normal_from_corners`).  The numpy evaluator bakes sets (the GL engine
-bakes one output per shader).
+:func:`normal_from_corners`).  Which engine evaluates the roots is
+matc.run.plan_engines's choice (numpy in one walk, gl or wgpu a shader per
+root).  A single ``--label`` bake is a set of one map (:func:`bake_to_file`):
+the same writer, with the file's metadata it always had and
+``--shrink-constant``.
 
 Files: a set is written whole or not at all: every map goes to its own
 temporary file and none is renamed over its target until all of them are
@@ -22,123 +25,31 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import functools
 import os
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 import numpy as np
 
 from matc.diagnostics import MatcError, diag
-from matc.engines.bands import (BAND_POINTS, BakeSettings, StartedEngine, bake_bands, box_filter,
-                               evaluate_tiled, sample_mean)
+from matc.engines.bands import BAND_POINTS, BakeResult, BakeSettings, StartedEngine, bake_bands, check_settings
 from matc.imageio.files import BehindWriter, Encoding, ImageWriter, choose_encoding, file_kind, metadata
-from matc.engines.evaluate import plane_points, sample_offsets, surface_points
 from matc.run.maps import MapOptions, SetPlan
+from matc.run.plan_engines import start_plan_engine
 from matc.run.seam import SeamMeter
 from matc.run.texture_set import TextureSet, WrittenMap
 from matc.system.atomic import atomic_path, write_error
 
-ENGINE = "numpy"
-#: Why the set is baked by numpy, for the files' matc:engine and --format json.
-ENGINE_NOTE = "numpy (a texture set is one evaluation of every map; gl bakes one output per shader)"
-
-
-# --------------------------------------------------------------------------- one band
-
-
-def corner_points(settings: BakeSettings, rows: tuple, context) -> tuple:
-    """The plane's points at the corners of the sample grid of pixel rows
-    ``rows``: (k*rows + 1) x (k*width + 1) of them, row by row from the top,
-    with k x k samples a pixel; and that grid's shape."""
-    k = len(sample_offsets(settings.samples))
-    nx, ny = k * settings.width, k * settings.height
-    xs = np.arange(nx + 1, dtype=np.float64) / nx
-    ys = np.arange(k * rows[0], k * rows[1] + 1, dtype=np.float64) / ny
-    shape = (len(ys), len(xs))
-    u = np.broadcast_to(xs[None, :], shape).reshape(-1).astype(settings.dtype)
-    v = np.broadcast_to(1.0 - ys[:, None], shape).reshape(-1).astype(settings.dtype)
-    return surface_points(u, v, context=context, side=settings.side, dtype=settings.dtype), shape
-
-
-def height_of(rgb: np.ndarray) -> np.ndarray:
-    """A displacement colour's height, (R + G + B) / 3, as matc.engines.bands's displacement bakes it."""
-    dt = rgb.dtype.type
-    with np.errstate(all="ignore"):
-        return (rgb[..., 0] + rgb[..., 1] + rgb[..., 2]) / dt(3.0)
-
-
-def normal_from_corners(h: np.ndarray, settings: BakeSettings, options: MapOptions) -> np.ndarray:
-    """The encoded tangent-space normals (rows, width, 3) of heights ``h`` at
-    the sample grid's corners (k*rows + 1, k*width + 1).  Each sample cell's
-    slope is the central difference across it, its corners averaged per side
-    (dh/du = (right - left) / cell width; v grows upwards, rows downwards); a
-    pixel's slope is the mean over its k x k cells.  n = normalise(-s dh/du,
-    -s dh/dv, 1) (Y negated for directx), written as n * 0.5 + 0.5."""
-    k = len(sample_offsets(settings.samples))
-    dt = np.dtype(settings.dtype)
-    du, dv = dt.type(1.0 / (k * settings.width)), dt.type(1.0 / (k * settings.height))
-    with np.errstate(all="ignore"):
-        across = h[:-1] + h[1:]                 # each cell's left and right sides, summed down them
-        dhdu = (across[:, 1:] - across[:, :-1]) / (dt.type(2.0) * du)
-        down = h[:, :-1] + h[:, 1:]             # each cell's top and bottom sides
-        dhdv = (down[:-1] - down[1:]) / (dt.type(2.0) * dv)
-        if k > 1:
-            rows, width = dhdu.shape[0] // k, settings.width
-            dhdu = sample_mean(dhdu.reshape(rows, k, width, k), (1, 3), dt)
-            dhdv = sample_mean(dhdv.reshape(rows, k, width, k), (1, 3), dt)
-        s = dt.type(options.normal_strength)
-        x, y = -s * dhdu, -s * dhdv
-        if options.normal_convention == "directx":
-            y = -y
-        half = dt.type(0.5)
-        scale = half / np.sqrt(x * x + y * y + dt.type(1.0))      # n * 0.5, n = (x, y, 1) / |(x, y, 1)|
-        out = np.empty((*x.shape, 3), dtype=dt)
-        out[..., 0] = x * scale + half
-        out[..., 1] = y * scale + half
-        out[..., 2] = scale + half
-        return out
-
-
-def set_band(plan: SetPlan, settings: BakeSettings, options: MapOptions, rows: tuple) -> dict:
-    """Every map's pixels of rows ``rows``: name -> (rows, width, channels);
-    heights absolute (normalised when the whole range is known)."""
-    ctx = plan.context
-    roots = plan.roots
-    got: dict = {}
-    if roots:
-        pts = plane_points(settings.width, settings.height, context=ctx, samples=settings.samples, rows=rows,
-                           side=settings.side, dtype=settings.dtype)
-        vals = evaluate_tiled(plan.material, roots, settings, ctx, pts)
-        got = {root: box_filter(v, settings, rows) for root, v in zip(roots, vals)}
-    slopes = None
-    if plan.slope_root is not None:
-        pts, shape = corner_points(settings, rows, ctx)
-        h = height_of(evaluate_tiled(plan.material, [plan.slope_root], settings, ctx, pts)[0]).reshape(shape)
-        slopes = normal_from_corners(h, settings, options)
-    out: dict = {}
-    shared: dict = {}       # what the band's derived maps have in common (matc.run.pbr)
-    for m in plan.maps:
-        if m.kind == "normal":
-            out[m.name] = slopes
-        elif m.kind == "height":
-            out[m.name] = height_of(got[m.root])[..., None]
-        elif m.kind == "derived":
-            out[m.name] = m.derive.pixels([got[r] for r in m.inputs], shared)
-        else:
-            out[m.name] = got[m.root]
-    return out
-
-
-def set_bands(plan: SetPlan, settings: BakeSettings, options: MapOptions, *, threads: Optional[int] = None):
-    """(first row, end row, {map: pixels}) top to bottom, bands on threads as bake_bands runs them."""
-    band = functools.partial(set_band, plan, settings, options)     # pickles: band workers take it too
+def set_bands(plan: SetPlan, settings: BakeSettings, options: MapOptions, *, started: StartedEngine,
+              band_points: Optional[int] = None, threads: Optional[int] = None):
+    """(first row, end row, {map: pixels}) top to bottom, bands on threads or
+    band workers as bake_bands runs them (``started``: the engine
+    matc.run.plan_engines set up, closed at the end)."""
     # bake_bands hands an engine's band through unchanged for a colour bake: here a dict of maps
-    started = StartedEngine(ENGINE, ENGINE_NOTE, band, True, BAND_POINTS, [], process_safe=True)
     return bake_bands(plan.material, dataclasses.replace(settings, label="color"), plan.context,
-                      threads=threads, started=started)
+                      band_points=band_points, threads=threads, started=started)
 
 
 # --------------------------------------------------------------------------- heights
@@ -236,9 +147,36 @@ def map_encoding(path: str, role: str, settings: BakeSettings, height: bool = Fa
 
 
 def _open(stack: contextlib.ExitStack, path: str, sink, settings: BakeSettings, follow_links: bool = True):
-    tmp = stack.enter_context(atomic_path(path, follow_links=follow_links))
-    return ImageWriter(tmp, path, map_encoding(path, sink.role, settings, sink.height), sink.channels,
+    sink.tmp = stack.enter_context(atomic_path(path, follow_links=follow_links))
+    return ImageWriter(sink.tmp, path, map_encoding(path, sink.role, settings, sink.height), sink.channels,
                        settings.width, settings.height, sink.meta)
+
+
+class Constancy:
+    """Whether every pixel so far equals the first (NaN equals NaN)."""
+
+    def __init__(self):
+        self.first = None
+        self.constant = True
+
+    def add(self, px: np.ndarray):
+        if not self.constant or not px.size:
+            return
+        if self.first is None:
+            self.first = px.reshape(-1, px.shape[-1])[0].copy()
+        f = self.first
+        self.constant = bool(((px == f) | (np.isnan(px) & np.isnan(f))).all())
+
+    def value(self) -> Optional[tuple]:
+        """Every pixel's value where all are equal, else None."""
+        return tuple(float(x) for x in self.first) if self.constant and self.first is not None else None
+
+    def finite_value(self) -> Optional[tuple]:
+        """The value where all are equal and finite, each a float32's shortest
+        decimal (0.04, not 0.03999...), as a package writes it; else None."""
+        if self.value() is None or not np.all(np.isfinite(self.first)):
+            return None
+        return tuple(float(str(v)) for v in self.first)
 
 
 @dataclass
@@ -250,43 +188,57 @@ class _Sink:
     height: bool                            # a height map (its own default bit depth)
     meta: dict
     writer: Optional[object] = None         # a BehindWriter, streaming
+    tmp: Optional[str] = None               # the temporary file it writes, renamed at the end
     whole: Optional[np.ndarray] = None      # the map held until the end (baked to arrays)
     spool: Optional[HeightSpool] = None     # a height map's bands, until its range is known
     range: Optional[tuple] = None           # a height map's (min, max), once known
-    first: Optional[np.ndarray] = None      # the first pixel, while every pixel so far equals it
-    varies: bool = False                    # a pixel differs from the first (checked no further)
-
-    def span(self, px: np.ndarray) -> None:
-        flat = px.reshape(-1, px.shape[-1])
-        if self.varies or not flat.size:
-            return
-        if self.first is None:
-            self.first = flat[0].copy()
-        self.varies = not np.array_equal(flat, np.broadcast_to(self.first, flat.shape))
-
-    def constant(self) -> Optional[tuple]:
-        """Every pixel's value where all are equal (and finite), else None."""
-        if self.varies or self.first is None or not np.all(np.isfinite(self.first)):
-            return None
-        return tuple(float(str(v)) for v in self.first)     # a float32's shortest decimal: 0.04, not 0.03999...
+    same: Constancy = field(default_factory=Constancy)
+    size: tuple = ()                        # (width, height) written: 1 x 1 when --shrink-constant shrank it
 
 
-def _sinks(plan: SetPlan, settings: BakeSettings, options: MapOptions, to_arrays: bool,
-           source_sha256: Optional[str]) -> dict:
-    """map -> its _Sink, with the metadata its file carries."""
-    sinks: dict = {}
+@dataclass(frozen=True)
+class SetBake:
+    """What bake_set_plan bakes and how its files say so."""
+    plan: SetPlan
+    settings: BakeSettings
+    options: MapOptions
+    material_name: str
+    source_sha256: Optional[str] = None
+    #: a single --label bake (bake_to_file): its file's metadata as a single
+    #: bake's always was (no matc:map, matc:role), --shrink-constant, and a
+    #: displacement at the kind's own bit depth
+    single: bool = False
+
+
+@dataclass
+class SetBaked:
+    """What a set's bake gave."""
+    written: Optional[TextureSet]           # to files
+    pixels: Optional[dict]                  # to arrays: map -> (H, W, C)
+    seconds: float
+    engine: str                             # the engine that baked it (auto resolved)
+    description: str                        # what the files' matc:engine says
+    note: str                               # auto: why the engine it chose first could not bake it
+    sinks: dict                             # map -> _Sink (constancy, size written)
+
+
+def _sinks(job: SetBake, to_arrays: bool, engine: str) -> dict:
+    """map -> its _Sink, with the metadata its file carries (``engine``: its matc:engine)."""
+    plan, settings, sinks = job.plan, job.settings, {}
     for m in plan.maps:
         # matc:settings names the map as a single bake names its label
-        meta = metadata(plan.material, dataclasses.replace(settings, label=m.name), plan.context, source_sha256,
-                        ENGINE_NOTE)
-        meta.update({"matc:map": m.name, "matc:role": m.role})
-        if plan.tiles is not None:
-            meta["matc:tileable"] = "true" if plan.tiles else "false"
+        meta = metadata(plan.material, dataclasses.replace(settings, label=m.name), plan.context,
+                        job.source_sha256, engine)
+        if not job.single:
+            meta.update({"matc:map": m.name, "matc:role": m.role})
+            if plan.tiles is not None:
+                meta["matc:tileable"] = "true" if plan.tiles else "false"
         if m.kind == "normal":
-            meta.update(normal_metadata(options))
+            meta.update(normal_metadata(job.options))
         if m.derive is not None:
             meta.update(m.derive.metadata)
-        sinks[m.name] = _Sink(m.role, m.channels, m.kind == "height", meta)
+        own_depth = m.kind == "height" and (not job.single or m.name == "height")
+        sinks[m.name] = _Sink(m.role, m.channels, own_depth, meta, size=(settings.width, settings.height))
         if to_arrays:
             sinks[m.name].whole = np.empty((settings.height, settings.width, len(m.channels)), dtype=settings.dtype)
     return sinks
@@ -305,12 +257,12 @@ def _open_sinks(stack: contextlib.ExitStack, plan: SetPlan, sinks: dict, paths: 
             behind.append(sink.writer)
 
 
-def _stream(plan: SetPlan, settings: BakeSettings, options: MapOptions, sinks: dict, meters: dict,
+def _stream(bands, settings: BakeSettings, sinks: dict, meters: dict,
             progress: Optional[Callable[[int, int], None]]) -> None:
     """Every band of the set into its sinks (and the seam meters)."""
-    for y0, y1, band in set_bands(plan, settings, options):
+    for y0, y1, band in bands:
         for name, sink in sinks.items():
-            sink.span(band[name])
+            sink.same.add(band[name])
             if sink.whole is not None:
                 sink.whole[y0:y1] = band[name]
             elif sink.spool is not None:
@@ -349,52 +301,124 @@ def _write_spooled(stack: contextlib.ExitStack, sinks: dict, paths: dict, settin
         sink.spool.close()
 
 
-def _written(plan: SetPlan, sinks: dict, paths: dict, meters: dict, settings: BakeSettings,
-             material_name: str) -> TextureSet:
+def _shrink_constant(sinks: dict, paths: dict, settings: BakeSettings) -> None:
+    """--shrink-constant: each streamed file whose pixels are all equal
+    rewritten as 1 x 1 (a .ktx2, of 4 x 4 blocks, stays whole), before the rename."""
+    for name, sink in sinks.items():
+        value = sink.same.value()
+        encoding = map_encoding(paths[name], sink.role, settings, sink.height)
+        if sink.writer is None or value is None or sink.size == (1, 1) or encoding.kind == "ktx2":
+            continue
+        w = ImageWriter(sink.tmp, paths[name], encoding, sink.channels, 1, 1,
+                        {**sink.meta, "matc:shrunk_from": f"{settings.width}x{settings.height}"})
+        w.write(0, 1, np.asarray(value, dtype=settings.dtype).reshape(1, 1, -1))
+        w.close()
+        sink.size = (1, 1)
+
+
+def _written(plan: SetPlan, sinks: dict, paths: dict, meters: dict, material_name: str) -> TextureSet:
     kept = {"matc:settings", "matc:source_sha256", "matc:version"}
     return TextureSet(material_name, tuple(
-        WrittenMap(material_name, m.name, paths[m.name], m.role, settings.width, settings.height, m.channels,
+        WrittenMap(material_name, m.name, paths[m.name], m.role, *sinks[m.name].size, m.channels,
                    {k: v for k, v in sinks[m.name].meta.items() if k.startswith("matc:") and k not in kept},
                    meters[m.name].seam() if m.name in meters else None,
-                   None if m.kind == "height" else sinks[m.name].constant())
+                   None if m.kind == "height" else sinks[m.name].same.finite_value())
         for m in plan.maps))
 
 
-def bake_set_plan(plan: SetPlan, settings: BakeSettings, options: MapOptions, paths: Optional[dict] = None, *,
-                  material_name: str, source_sha256: Optional[str] = None,
-                  progress: Optional[Callable[[int, int], None]] = None, follow_links: bool = True) -> tuple:
-    """Bake ``plan`` to ``paths`` (map -> file) or, with ``paths`` None, to
-    arrays: (TextureSet or None, {map: array} or None, seconds).
-    ``follow_links`` False: ``paths`` were made of a pattern, and a symlink
-    at one is replaced rather than written through (matc.system.atomic)."""
-    t0 = time.perf_counter()
-    sinks = _sinks(plan, settings, options, paths is None, source_sha256)
+def _write_all(stack: contextlib.ExitStack, job: SetBake, bands, sinks: dict, paths: Optional[dict],
+               follow_links: bool, progress) -> dict:
+    """Every band into the sinks, each writer finished or, on any failure,
+    abandoned; the meters of the seams measured on the way."""
     # where the analysis could not show the set tiles, its packages go by the seam measured here
-    meters = {m.name: SeamMeter() for m in plan.maps} if plan.tiles is False else {}
-    if paths is not None:
-        import OpenImageIO  # noqa: F401  (imported before a signal can interrupt its import; see bake_to_file)
-    with contextlib.ExitStack() as stack:
-        behind: list = []
-        try:
-            if paths is not None:
-                _open_sinks(stack, plan, sinks, paths, settings, follow_links, behind)
-            _stream(plan, settings, options, sinks, meters, progress)
-            for b in behind:
-                b.finish()
-        except BaseException:
-            for b in behind:
-                b.abandon()
-                b.writer.abandon()          # the files are discarded; their own errors do not matter
-            raise
+    meters = {m.name: SeamMeter() for m in job.plan.maps} if job.plan.tiles is False else {}
+    behind: list = []
+    try:
+        if paths is not None:
+            _open_sinks(stack, job.plan, sinks, paths, job.settings, follow_links, behind)
+        _stream(bands, job.settings, sinks, meters, progress)
         for b in behind:
-            b.writer.close()
-        _finish_heights(plan, sinks, options)
-        if paths is None:
-            return None, {n: s.whole for n, s in sinks.items()}, time.perf_counter() - t0
-        _write_spooled(stack, sinks, paths, settings, options, follow_links)
-        written = _written(plan, sinks, paths, meters, settings, material_name)
-        # leaving the stack renames every temporary file over its target
-    return written, None, time.perf_counter() - t0
+            b.finish()
+    except BaseException:
+        for b in behind:
+            b.abandon()
+            b.writer.abandon()          # the files are discarded; their own errors do not matter
+        raise
+    for b in behind:
+        b.writer.close()
+    _finish_heights(job.plan, sinks, job.options)
+    return meters
+
+
+def bake_set_plan(job: SetBake, paths: Optional[dict] = None, *,
+                  progress: Optional[Callable[[int, int], None]] = None, follow_links: bool = True,
+                  band_points: Optional[int] = None, bands: Optional[tuple] = None) -> SetBaked:
+    """Bake ``job``'s plan to ``paths`` (map -> file) or, with ``paths`` None,
+    to arrays.  ``follow_links`` False: ``paths`` were made of a pattern, and
+    a symlink at one is replaced rather than written through
+    (matc.system.atomic).  ``bands``: (the engine's name, its description,
+    the bands (first row, end row, {map: pixels}) top to bottom) computed
+    elsewhere (matc build on a cluster) to write here."""
+    t0 = time.perf_counter()
+    eng = None
+    if bands is None:
+        eng = start_plan_engine(job.plan, job.settings, job.options, single=job.single)
+        name, description, note = eng.name, eng.description, eng.note
+        computed = set_bands(job.plan, job.settings, job.options, started=eng, band_points=band_points)
+    else:
+        (name, description, computed), note = bands, ""
+    sinks = _sinks(job, paths is None, description)
+    # Imported before the write starts: inside it a signal raises Interrupted at
+    # any bytecode, and one raised while the binding builds its enums at import
+    # time aborts the process (nanobind "critical error") instead of unwinding.
+    if paths is not None:
+        import OpenImageIO  # noqa: F401
+    written = None
+    try:
+        # atomic_path: E900 naming a file for what cannot be written; the temporary
+        # files go on any exception and on SIGTERM, SIGINT and SIGHUP.
+        with contextlib.ExitStack() as stack:
+            meters = _write_all(stack, job, computed, sinks, paths, follow_links, progress)
+            if paths is not None:
+                _write_spooled(stack, sinks, paths, job.settings, job.options, follow_links)
+                if job.single and job.settings.shrink_constant:
+                    _shrink_constant(sinks, paths, job.settings)
+                written = _written(job.plan, sinks, paths, meters, job.material_name)
+            # leaving the stack renames every temporary file over its target
+    finally:
+        if eng is not None:
+            eng.close()     # bake_bands closes it too; closing twice is harmless
+    pixels = {n: s.whole for n, s in sinks.items()} if paths is None else None
+    return SetBaked(written, pixels, time.perf_counter() - t0, name, description, note, sinks)
+
+
+def bake_to_file(material, settings: BakeSettings, path: str, context=None, *,
+                 source_sha256: Optional[str] = None, progress: Optional[Callable[[int, int], None]] = None,
+                 band_points: Optional[int] = None, bands: Optional[tuple] = None,
+                 follow_links: bool = True) -> BakeResult:
+    """Bake ``settings.label`` of ``material`` to ``path`` (image_files.KINDS):
+    a texture set of that one map.  ``progress(rows_done, rows_total)`` is
+    called after each band is evaluated (its write may still be under way).
+    With ``settings.shrink_constant`` a bake whose pixels are all equal is
+    written as 1 x 1.  ``bands``: (the engine's name, its description, the
+    bands (first row, end row, pixels) top to bottom as bake_bands yields
+    them) computed elsewhere (matc build on a cluster) to write here."""
+    from matc.ir.context import BakeContext
+    from matc.run.maps import plan_set
+    context = context or BakeContext()
+    check_settings(settings)
+    map_encoding(path, settings.role, settings)     # E901 for what makes no sense, before the engine starts
+    label = settings.label
+    plan = plan_set(material, [label], settings.side, context, labels_first=True)
+    if bands is not None:
+        name, description, rows = bands
+        bands = (name, description, ((y0, y1, {label: px}) for y0, y1, px in rows))
+    got = bake_set_plan(SetBake(plan, settings, MapOptions(), material.name, source_sha256, single=True),
+                        {label: path}, progress=progress, follow_links=follow_links, band_points=band_points,
+                        bands=bands)
+    sink = got.sinks[label]
+    return BakeResult(path, *sink.size, plan.maps[0].channels, sink.same.value(), got.seconds, got.engine,
+                      got.note)
 
 
 def _heights(plan: SetPlan) -> list:
@@ -412,9 +436,3 @@ def check_paths(paths: dict, roles: dict, settings: BakeSettings) -> None:
             raise MatcError([diag("E901", f"the {name} map {display_path(path)}: its values are above 1, which "
                                           f"an integer file clips; bake it to .exr, or .tif with --pixel-type "
                                           f"float")])
-
-
-def refuse_gl(engine: str) -> None:
-    if engine not in ("auto", ENGINE):
-        raise MatcError([diag("E901", f"a texture set (--map) bakes on the numpy engine, which evaluates every "
-                                      f"map at once; --engine {engine} bakes one --label at a time")])

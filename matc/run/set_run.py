@@ -19,8 +19,8 @@ from typing import Callable, Optional, Sequence
 from matc.diagnostics import MatcError, Outcome, diag
 from matc.display import display
 from matc.imageio.files import map_role
-from matc.run.inputs import (ContextOptions, compile_source, guard_run, make_context, no_material, resolve_scene,
-                             sha256, shipped_files, source_bitmaps)
+from matc.run.inputs import (ContextOptions, choose_material, compile_source, guard_run, make_context, no_material,
+                             resolve_scene, sha256, shipped_files, source_bitmaps)
 from matc.system.atomic import write_error
 from matc.system.inputs import source_path
 
@@ -35,6 +35,9 @@ class BakedSet(Outcome):
     engine: str = ""                    # what baked them (with why)
     imports: tuple = ()
     sampling: dict = field(default_factory=dict)    # material -> SamplingChoice, for --samples auto
+    materials: tuple = ()               # the names of the materials baked, once chosen
+    shipped_bitmaps: tuple = ()         # the bitmaps/ files beside the source that the bake reads
+    baked: dict = field(default_factory=dict)       # material -> matc.run.set_baker.SetBaked
 
 
 def file_name_part(name: str) -> str:
@@ -140,15 +143,17 @@ def tile_plan(plan, settings, diags: list):
                                tiles=not any(d.code == "W720" for d in found))
 
 
-def set_samples(plan, settings, paths: Optional[dict]):
+def set_samples(plan, settings, paths: Optional[dict], by_label: bool = False):
     """``settings`` with the samples --samples auto chooses for ``plan``: the
-    most that any of its maps needs in its own file's encoding."""
+    most that any of its maps needs in its own file's encoding.  ``by_label``:
+    the one map is ``settings.label``'s output, measured in its file's
+    channels (a displacement's one height), as a single bake measures it."""
     from matc.run import sampling
     from matc.imageio.files import file_kind
     best = None
     for m in plan.maps:
         kind = file_kind(paths[m.name]) if paths is not None else None
-        root = plan.slope_root if m.kind == "normal" else m.root
+        root = None if by_label else plan.slope_root if m.kind == "normal" else m.root
         enc = sampling.encoding_for(kind, settings.bits, role=m.role, pixel_type=settings.pixel_type)
         c = sampling.choose_samples(plan.material, settings, plan.context, enc, root=root)
         if best is None or (c.samples, c.error_steps) > (best.samples, best.error_steps):
@@ -193,14 +198,12 @@ def _check_request(maps: list, packages: tuple, map_options, settings, chosen=No
     """What is wrong with the request itself, before anything is read."""
     from matc.engines.bands import check_settings
     from matc.run.sampling import AUTO
-    from matc.run.set_baker import refuse_gl
     if not maps and not packages and not chosen:
         raise MatcError([diag("E901", "no map to bake")])
     bad = map_options.problems()
     if bad:
         raise MatcError([diag("E901", m) for m in bad])
     check_settings(dataclasses.replace(settings, samples=1) if settings.samples == AUTO else settings)
-    refuse_gl(settings.engine)
 
 
 def set_layout(pattern: Optional[str], mats: list, maps: list, packages: tuple, side: str,
@@ -227,6 +230,13 @@ def set_layout(pattern: Optional[str], mats: list, maps: list, packages: tuple, 
                      follow_package={option: not pattern_fields(name) for option, name in packages})
 
 
+def single_layout(out: Optional[str], mat, label: str, follow_links: bool) -> SetLayout:
+    """The one file of a single --label bake: ``out`` as it is named (not a
+    pattern), or an array."""
+    return SetLayout({mat.name: [label]}, None if out is None else {(mat.name, label): out}, {mat.name: []},
+                     follow_maps=follow_links)
+
+
 def _check_outputs(layout: SetLayout, mats: list, settings, map_options, read: list) -> None:
     """Every file of the run refused together, before any pixel: each map's
     encoding, its directory, and what each package would refuse."""
@@ -242,14 +252,14 @@ def _check_outputs(layout: SetLayout, mats: list, settings, map_options, read: l
             check_packages(layout.packaged[m.name], layout.files_of(m.name), conventions, read)
 
 
-def _plans(mats: list, layout: SetLayout, settings, ctx, diags: list) -> Optional[list]:
+def _plans(mats: list, layout: SetLayout, settings, ctx, diags: list, single: bool = False) -> Optional[list]:
     """(material, its checked and tiled SetPlan) per material; None (the
     diagnostics in ``diags``) when one reads what the context lacks."""
     from matc.engines.evaluate import check_context
     from matc.run.maps import plan_set
     plans = []
     for mat in mats:
-        plan = plan_set(mat, layout.maps_of[mat.name], settings.side, ctx)
+        plan = plan_set(mat, layout.maps_of[mat.name], settings.side, ctx, labels_first=single)
         missing: list = []
         for root in plan.roots + ([plan.slope_root] if plan.slope_root is not None else []):
             missing.extend(d for d in check_context(plan.material, "", settings.side, plan.context, root=root)
@@ -264,31 +274,109 @@ def _plans(mats: list, layout: SetLayout, settings, ctx, diags: list) -> Optiona
     return plans
 
 
-def _bake_plans(got: BakedSet, plans: list, layout: SetLayout, settings, map_options, sha: Optional[str],
-                progress) -> None:
+@dataclass(frozen=True)
+class SetRequest:
+    """A run of ``matc bake``, as the library takes it: a set of maps to a
+    pattern, or (``single``) one label to one file named as it is."""
+    out: Optional[str]                  # the pattern, or the single bake's file; None: to arrays
+    maps: tuple
+    materials: Optional[Sequence[str]]
+    settings: object                    # matc.engines.bands.BakeSettings
+    map_options: object                 # matc.run.maps.MapOptions
+    options: ContextOptions
+    normal: Optional[str] = None
+    view: Optional[str] = None
+    input_format: Optional[str] = None
+    progress: Optional[Callable[[str, int, int], None]] = None
+    packages: tuple = ()                # (option, path)
+    chosen: Optional[object] = None     # the preset (matc.run.presets)
+    single: bool = False                # a --label bake: exactly one material, ``out`` not a pattern
+    follow_links: bool = True           # single: False for a name made of a pattern (matc build)
+
+
+def _prepare(source, req: SetRequest, got: BakedSet) -> Optional[tuple]:
+    """Everything before the pixels, for sets and single bakes alike: the
+    request checked, the source compiled, the materials chosen, every output
+    guarded and checked, each material's plan checked and tiled.  (plans,
+    layout), or None with the diagnostics in ``got``."""
+    maps = list(dict.fromkeys(req.maps))
+    _check_request(maps, req.packages, req.map_options, req.settings, req.chosen)
+    if req.single:          # a file named whole: refused against the inputs before the compile too
+        guard_run([req.out], [source], req.options)
+    scene = resolve_scene(req.options)
+    compiled = compile_source(source, scene, req.options, req.input_format, got.diagnostics, req.materials)
+    if compiled is None:
+        return None
+    got.imports = compiled.imports
+    if req.single:
+        mats = [choose_material(compiled.materials, source, "bake")]
+        layout = single_layout(req.out, mats[0], maps[0], req.follow_links)
+    elif not compiled.materials:
+        raise no_material(source, "bake")
+    else:
+        mats = compiled.materials
+        layout = set_layout(req.out, mats, maps, req.packages, req.settings.side, req.chosen)
+    got.materials = tuple(m.name for m in mats)
+    shipped = source_bitmaps(source, req.input_format, mats)
+    got.shipped_bitmaps = shipped_files(shipped)
+    read = [*got.imports, *got.shipped_bitmaps]
+    # every output of the run against every other, not one material's against its own
+    guard_run(layout.outputs(), [source], req.options, read)
+    _check_outputs(layout, mats, req.settings, req.map_options, [source_path(source), *req.options.files(), *read])
+    ctx = make_context(scene, req.options, shipped, normal=req.normal, view=req.view)
+    plans = _plans(mats, layout, req.settings, ctx, got.diagnostics, req.single)
+    return None if plans is None else (plans, layout)
+
+
+def plan_samples(plan, settings, paths: Optional[dict], single: bool = False):
+    """``settings`` as the bake of ``plan`` takes them: with the samples
+    --samples auto chooses (set_samples), else as they are."""
+    from matc.run.sampling import AUTO
+    if settings.samples != AUTO:
+        return settings
+    if single:              # a label's own output, measured in its file's channels as it always was
+        settings = dataclasses.replace(settings, label=plan.maps[0].name)
+    return set_samples(plan, settings, paths, by_label=single and plan.maps[0].kind in ("rgb", "height"))
+
+
+def _bake_plans(got: BakedSet, req: SetRequest, plans: list, layout: SetLayout, sha: Optional[str]) -> None:
     """Each material's set baked in order (whole or not at all), then its packages."""
     from matc.backends.packages import seam_note, write_package
-    from matc.run.sampling import AUTO
-    from matc.run.set_baker import bake_set_plan
+    from matc.run.set_baker import SetBake, bake_set_plan
     written = []
     for mat, plan in plans:
-        rows = (lambda done, total, name=mat.name: progress(name, done, total)) if progress else None
+        rows = (lambda done, total, name=mat.name: req.progress(name, done, total)) if req.progress else None
         mine = layout.files_of(mat.name)
-        chosen = set_samples(plan, settings, mine) if settings.samples == AUTO else settings
-        if chosen is not settings:
+        chosen = plan_samples(plan, req.settings, mine, req.single)
+        if chosen.sampling is not None:
             got.sampling[mat.name] = chosen.sampling
-        ts, pixels, _ = bake_set_plan(plan, chosen, map_options, mine, material_name=mat.name,
-                                      source_sha256=sha, progress=rows, follow_links=layout.follow_maps)
-        if ts is None:
-            got.pixels[mat.name] = pixels
+        baked = got.baked[mat.name] = bake_set_plan(
+            SetBake(plan, chosen, req.map_options, mat.name, sha, single=req.single), mine, progress=rows,
+            follow_links=layout.follow_maps)
+        got.engine = got.engine or baked.description
+        if baked.written is None:
+            got.pixels[mat.name] = baked.pixels
             continue
-        written.append(ts)
+        written.append(baked.written)
         for option, path in layout.packaged[mat.name]:
-            write_package(option, path, ts, follow_links=layout.follow_package[option])
-        note = seam_note(ts) if layout.packaged[mat.name] else None
+            write_package(option, path, baked.written, follow_links=layout.follow_package[option])
+        note = seam_note(baked.written) if layout.packaged[mat.name] else None
         if note is not None:
             got.diagnostics.append(diag("N722", note))
     got.sets = tuple(written)
+
+
+def run_request(source, req: SetRequest) -> BakedSet:
+    """Bake ``req`` of ``source``: the one orchestrator of ``matc bake``
+    (sets, packages and single bakes)."""
+    got = BakedSet()
+    try:
+        prepared = _prepare(source, req, got)
+        if prepared is not None:
+            _bake_plans(got, req, *prepared, sha256(source) if req.out is not None else None)
+    except MatcError as e:
+        got.diagnostics.extend(e.diagnostics)
+    return got
 
 
 def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("color",),
@@ -310,38 +398,16 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
     normal convention of ``map_options``."""
     from matc.engines.bands import BakeSettings
     from matc.run.maps import MapOptions
-    from matc.run.set_baker import ENGINE_NOTE
-    settings = settings or BakeSettings()
     map_options = map_options or MapOptions()
-    options = context or ContextOptions()
-    got = BakedSet(engine=ENGINE_NOTE)
     try:
-        maps, packages = list(dict.fromkeys(maps)), package_options(packages)
         chosen = None
         if preset is not None:
             from matc.run.presets import preset as find_preset
             chosen = find_preset(preset)
             map_options = dataclasses.replace(map_options, normal_convention=chosen.normal_convention)
-        _check_request(maps, packages, map_options, settings, chosen)
-        scene = resolve_scene(options)
-        compiled = compile_source(source, scene, options, input_format, got.diagnostics, materials)
-        if compiled is None:
-            return got
-        got.imports = compiled.imports
-        if not compiled.materials:
-            raise no_material(source, "bake")
-        mats = compiled.materials
-        layout = set_layout(pattern, mats, maps, packages, settings.side, chosen)
-        shipped = source_bitmaps(source, input_format, mats)
-        read = [*got.imports, *shipped_files(shipped)]
-        # every output of the run against every other, not one material's against its own
-        guard_run(layout.outputs(), [source], options, read)
-        _check_outputs(layout, mats, settings, map_options, [source_path(source), *options.files(), *read])
-        plans = _plans(mats, layout, settings, make_context(scene, options, shipped, normal=normal, view=view),
-                       got.diagnostics)
-        if plans is not None:
-            _bake_plans(got, plans, layout, settings, map_options, sha256(source) if pattern is not None else None,
-                        progress)
+        wrapped = package_options(packages)
     except MatcError as e:
-        got.diagnostics.extend(e.diagnostics)
-    return got
+        return BakedSet(diagnostics=list(e.diagnostics))
+    return run_request(source, SetRequest(pattern, tuple(maps), materials, settings or BakeSettings(), map_options,
+                                          context or ContextOptions(), normal, view, input_format, progress,
+                                          wrapped, chosen))
