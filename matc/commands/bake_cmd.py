@@ -53,7 +53,8 @@ class _Progress:
               help="Which material of FILE (needed when it has several; with --map repeatable, and every "
                    "material when none is given and -o has {material}).")
 @click.option("--label", "label", default="color", show_default=True,
-              help="Output label to bake: color, displacement (a one-channel height), or another label.")
+              help="Output label to bake: color, displacement (a one-channel height), another label, or any map "
+                   "of a texture set (albedo, roughness...; a single bake is a set of one map).")
 @click.option("--map", "maps", multiple=True, metavar="MAP",
               help="A map of the texture set to write (repeatable): color, albedo, normal, height, "
                    "reflection, base_color, metallic, roughness, specular, transmission, ior, opacity, the packed "
@@ -193,6 +194,9 @@ def _report_sets(res, report: str, quiet: bool) -> None:
     if not quiet and res.ok:
         for name, choice in res.sampling.items():
             click.echo(f"matc bake: {display(name)}: {choice.describe()}", err=True)
+        for name, baked in res.baked.items():       # auto: the engine that could not bake it, as a single bake says
+            if baked.note:
+                click.echo(f"matc bake: {display(name)}: {baked.note}", err=True)
     if report == "json" and res.ok:
         click.echo(_json([_set_json(ts) for ts in res.sets], res.engine))
 
@@ -207,8 +211,9 @@ def _report_one(res, settings, report: str, quiet: bool) -> None:
     if baked.note and not quiet:
         click.echo(f"matc bake: {baked.note}", err=True)
     if report == "json":
+        from matc.run.image_kinds import map_role
         one = {"material": res.material, "maps": [{"map": settings.label, "path": baked.path,
-                                                   "role": "data" if settings.label == "displacement" else "color",
+                                                   "role": map_role(settings.label),
                                                    "width": baked.width, "height": baked.height,
                                                    "channels": list(baked.channels), "metadata": {}}]}
         click.echo(_json([one], baked.engine))
