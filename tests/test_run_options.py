@@ -147,3 +147,74 @@ def test_no_command_writes_over_a_bitmap_the_material_ships(tmp_path, command):
     r = run_matc(*args, *out, cwd=tmp_path, text=True)
     assert r.returncode == 2 and "[E900]" in r.stderr, r.stderr
     assert shipped.read_bytes() == before
+
+
+# --------------------------------------------------------------------------- a single bake is a set of one map
+
+NOISY = """material m {
+    uv = geometry("map_u", "map_v", "")
+    n = noise(perlin, uv * 4)
+    c = ramp(n, channel: red, mode: smooth) {
+        0.0: rgb(0.1, 0.2, 0.3)
+        1.0: rgb(0.9, 0.6, 0.3)
+    }
+    output color(front: c * light(), back: c * rgb(0.5, 1, 1))
+    output displacement(front: n * 0.05)
+}
+"""
+
+# a bake option -> (the single bake's arguments, the set's, the file kind): the same pixels either way
+BAKE_OPTIONS = {
+    "--engine numpy": (["--engine", "numpy"], ["--engine", "numpy"], "exr"),
+    "--engine gl": (["--engine", "gl"], ["--engine", "gl"], "exr"),
+    "--engine gl, 4 samples": (["--engine", "gl", "--samples", "4"], ["--engine", "gl", "--samples", "4"], "exr"),
+    "--engine auto at 256x256": (["--size", "256"], ["--size", "256"], "exr"),
+    "--samples auto": (["--samples", "auto"], ["--samples", "auto"], "png"),
+    "--tileable": (["--tileable"], ["--tileable"], "exr"),
+    "--side back": (["--side", "back"], ["--side", "back"], "exr"),
+    "--precision float64": (["--precision", "float64", "--pixel-type", "float"],
+                            ["--precision", "float64", "--pixel-type", "float"], "exr"),
+    "--mipmap": (["--mipmap"], ["--mipmap"], "exr"),
+    ".tx": ([], [], "tx"),
+    "--normal and --view": (["--normal", "0,1,1", "--view", "1,0,1"], ["--normal", "0,1,1", "--view", "1,0,1"], "exr"),
+    "--label albedo / --map albedo": (["--label", "albedo"], ["--map", "albedo"], "exr"),
+    "--label roughness / --map roughness": (["--label", "roughness"], ["--map", "roughness"], "png"),
+    "--label displacement / --map displacement": (["--label", "displacement", "--pixel-type", "float"],
+                                                  ["--map", "displacement", "--pixel-type", "float"], "exr"),
+}
+
+
+def _read(path):
+    import OpenImageIO as oiio
+    buf = oiio.ImageBuf(str(path))
+    spec = buf.spec()
+    said = json.loads(spec.getattribute("ImageDescription") or "{}")     # TIFF and .tx keep them there
+    return buf.get_pixels(oiio.FLOAT), {k: v for k, v in {**{a.name: a.value for a in spec.extra_attribs},
+                                                           **said}.items() if k.startswith("matc:")}
+
+
+@pytest.mark.parametrize("option", BAKE_OPTIONS)
+def test_a_bake_option_means_the_same_for_a_single_bake_and_a_set(tmp_path, option):
+    """``matc bake -o F`` is a texture set of one map: every bake option gives the file of
+    ``bake --map`` to the pixel, on every engine (a set once refused --engine gl, and a
+    single bake every map but the output labels)."""
+    one, many, kind = BAKE_OPTIONS[option]
+    if "gl" in one:
+        from matc.engines.gl_compute import gl_refusal
+        if gl_refusal() is not None:
+            pytest.skip(gl_refusal())
+    (tmp_path / "m.mat").write_text(NOISY)
+    size = [] if "--size" in one else ["--size", "8"]
+    samples = [] if "--samples" in one else ["--samples", "1"]
+    single = run_matc("bake", "m.mat", "-o", f"one.{kind}", *size, *samples, *one, cwd=tmp_path, text=True)
+    assert single.returncode == 0, single.stderr
+    mapped = many[many.index("--map") + 1] if "--map" in many else "color"
+    extra = [] if "--map" in many else ["--map", "color"]
+    aset = run_matc("bake", "m.mat", "-o", f"set_{{map}}.{kind}", *size, *samples, *extra, *many, cwd=tmp_path,
+                    text=True)
+    assert aset.returncode == 0, aset.stderr
+    (px, meta), (set_px, set_meta) = _read(tmp_path / f"one.{kind}"), _read(tmp_path / f"set_{mapped}.{kind}")
+    assert np.array_equal(px, set_px, equal_nan=True)
+    assert "matc:map" not in meta and set_meta["matc:map"] == mapped        # a single file as it always was
+    assert meta["matc:engine"].split()[0] == set_meta["matc:engine"].split()[0]
+    assert meta["matc:settings"] == set_meta["matc:settings"]

@@ -4,8 +4,9 @@ library calls (matc.api).
 
 A run compiles its source, picks one material, builds the bake context that
 the options describe on top of the scene file's (each of those steps is
-matc.run.inputs', shared with ``bake --map``, matc.run.set_run), checks that
-the material reads nothing the context lacks, and only then bakes.  Nothing here prints
+matc.run.inputs', shared with ``bake --map``), checks that the material
+reads nothing the context lacks, and only then bakes.  A bake is a texture
+set of one map: its run is matc.run.set_run's, the one bake orchestrator.  Nothing here prints
 or exits: every problem is a diagnostic in the result (see
 matc.diagnostics.exit_status for what it makes the exit status).
 """

@@ -1,15 +1,9 @@
-"""Baking a texture set: every map of a matc.run.maps.SetPlan from one
-evaluation per band, to files (each through matc.system.atomic) or arrays.
-
-A band evaluates the plan's roots at the pixels' samples in one walk of the
-set's material (shared subgraphs once), box-filters each, and, for a normal
-map, evaluates the displacement at the corners of the pixels' samples: the
-normal is the pixel's mean slope (central differences at +-1/2 sample, see
-:func:`normal_from_corners`).  Which engine evaluates the roots is
-matc.run.plan_engines's choice (numpy in one walk, gl or wgpu a shader per
-root).  A single ``--label`` bake is a set of one map (:func:`bake_to_file`):
-the same writer, with the file's metadata it always had and
-``--shrink-constant``.
+"""Baking a texture set: every map of a matc.run.maps.SetPlan, band by band,
+to files (each through matc.system.atomic) or arrays.  The bands are
+matc.run.map_bands's, on the engine matc.run.plan_engines chooses (numpy's
+one walk of the set's graph, or a shader per root on gl and wgpu).  A single
+``--label`` bake is a set of one map (:func:`bake_to_file`): the same writer,
+with the file's metadata a single bake always had and ``--shrink-constant``.
 
 Files: a set is written whole or not at all: every map goes to its own
 temporary file and none is renamed over its target until all of them are

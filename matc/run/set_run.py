@@ -1,6 +1,9 @@
-"""``matc bake --map``: texture sets of one or more materials of a file, from
-a source to files named by a pattern (or to arrays).  The library call is
-:func:`bake_set` (matc.bake_set); nothing here prints or exits.
+"""Every ``matc bake`` run, the one bake orchestrator: texture sets of one or
+more materials of a file, from a source to files named by a pattern (or to
+arrays), and a single bake, a set of one map to a file named whole
+(:class:`SetRequest`'s ``single``; matc.run.runs.bake_texture).  The library
+calls are :func:`bake_set` (matc.bake_set) and bake_texture; nothing here
+prints or exits.
 
 Everything that can be refused is refused before the first pixel: unknown
 maps, maps whose output a material lacks, a pattern that writes two maps to
