@@ -382,7 +382,9 @@ def test_an_unwritable_output_is_an_e900_not_a_bare_click_error(tmp_path, red, c
     r = matc(command, src, "-o", out, *extra, cwd=tmp_path)
     assert r.returncode == 2
     line = one_e900(r, "o.")
-    assert line.startswith("matc: error: cannot write ") and "No such file or directory" in line
+    # bake refuses every file of its run before the first pixel (a single bake is a set of one map)
+    why = f"its directory {out.parent} does not exist" if command == "bake" else "No such file or directory"
+    assert line.startswith("matc: error: cannot write ") and why in line
     assert not r.stderr.startswith(b"Error:")
 
 

@@ -168,6 +168,7 @@ BAKE_OPTIONS = {
     "--engine numpy": (["--engine", "numpy"], ["--engine", "numpy"], "exr"),
     "--engine gl": (["--engine", "gl"], ["--engine", "gl"], "exr"),
     "--engine gl, 4 samples": (["--engine", "gl", "--samples", "4"], ["--engine", "gl", "--samples", "4"], "exr"),
+    "--engine wgpu": (["--engine", "wgpu"], ["--engine", "wgpu"], "exr"),
     "--engine auto at 256x256": (["--size", "256"], ["--size", "256"], "exr"),
     "--samples auto": (["--samples", "auto"], ["--samples", "auto"], "png"),
     "--tileable": (["--tileable"], ["--tileable"], "exr"),
@@ -193,7 +194,13 @@ def _read(path):
                                                            **said}.items() if k.startswith("matc:")}
 
 
-@pytest.mark.parametrize("option", BAKE_OPTIONS)
+def _marked(option: str):
+    """``option``, marked with the engine it needs (a tier can leave it out)."""
+    one = BAKE_OPTIONS[option][0]
+    return pytest.param(option, marks=[getattr(pytest.mark, e) for e in ("gl", "wgpu") if e in one])
+
+
+@pytest.mark.parametrize("option", [_marked(o) for o in BAKE_OPTIONS])
 def test_a_bake_option_means_the_same_for_a_single_bake_and_a_set(tmp_path, option):
     """``matc bake -o F`` is a texture set of one map: every bake option gives the file of
     ``bake --map`` to the pixel, on every engine (a set once refused --engine gl, and a
@@ -203,6 +210,9 @@ def test_a_bake_option_means_the_same_for_a_single_bake_and_a_set(tmp_path, opti
         from matc.engines.gl_compute import gl_refusal
         if gl_refusal() is not None:
             pytest.skip(gl_refusal())
+    if "wgpu" in one:
+        from wgsl_support import require_wgpu
+        require_wgpu()
     (tmp_path / "m.mat").write_text(NOISY)
     size = [] if "--size" in one else ["--size", "8"]
     samples = [] if "--samples" in one else ["--samples", "1"]
