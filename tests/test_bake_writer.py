@@ -93,3 +93,21 @@ def test_progress_is_told_on_the_calling_thread_after_each_band(tmp_path, materi
                  progress=lambda done, total: seen.append((done, total, threading.current_thread().name)))
     me = threading.current_thread().name
     assert seen == [(4, 10, me), (8, 10, me), (10, 10, me)]
+
+
+def test_abandon_returns_when_the_writer_thread_missed_its_wakeup(tmp_path):
+    """A signal's Interrupted, raised in the calling thread inside Queue.put after the
+    item is queued but before the writer thread is woken, left abandon() joining a thread
+    that never woke (a bake on band workers hung for good after SIGINT).  The thread now
+    looks whether it was abandoned while it waits."""
+    from matc.imageio.files import BehindWriter
+
+    class Idle:
+        def write(self, *band):
+            pass
+    w = BehindWriter(Idle())
+    w.waiting.not_empty.notify = lambda n=1: None       # every wakeup from now on lost
+    done = threading.Event()
+    threading.Thread(target=lambda: (w.abandon(), done.set()), daemon=True).start()
+    assert done.wait(60), "abandon() waits for a writer thread that is never woken"
+    assert not w.thread.is_alive()

@@ -253,9 +253,20 @@ class BehindWriter:
         self.thread = threading.Thread(target=self._drain, name="matc-write", daemon=True)
         self.thread.start()
 
+    #: How often a waiting writer thread looks whether it was abandoned (seconds).
+    POLL = 0.25
+
     def _drain(self):
+        import queue
         while True:
-            band = self.waiting.get()
+            try:
+                # a timeout, not a bare get: a signal's exception raised in the calling thread
+                # inside Queue.put can leave this thread unwoken with the None of abandon queued
+                band = self.waiting.get(timeout=self.POLL)
+            except queue.Empty:
+                if self.dropping:
+                    return
+                continue
             if band is None:
                 return
             if self.error is None and not self.dropping:
@@ -279,7 +290,12 @@ class BehindWriter:
         self._raise()
 
     def abandon(self):
-        """Stop writing (the file is discarded) and wait for the thread."""
+        """Stop writing (the file is discarded) and wait for the thread, which
+        leaves at its next look whether or not the None reaches it."""
+        import queue
         self.dropping = True
-        self.waiting.put(None)
+        try:
+            self.waiting.put_nowait(None)
+        except queue.Full:          # it drops what waits, then sees dropping
+            pass
         self.thread.join()
