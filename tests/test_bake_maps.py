@@ -296,6 +296,11 @@ def test_a_single_bake_of_any_map_is_the_sets_map():
         assert single.ok and np.array_equal(single.pixels, want[name]), (name, single.diagnostics)
     lacks = matc.bake_texture(matc.Source(NOISY, "m.mat"), settings=small(label="nosuch"))
     assert [d.code for d in lacks.diagnostics] == ["E701"]      # neither a label nor a map: as it always was
+    from matc.run.runs import prepare_bake
+    got, job = prepare_bake(matc.Source(NOISY, "m.mat"), settings=small(label="displacement"))
+    assert job is not None and job.settings.label == "displacement"      # a label's job: its bands on a cluster
+    got, job = prepare_bake(matc.Source(NOISY, "m.mat"), settings=small(label="albedo"))
+    assert job is None and [d.code for d in got.diagnostics] == ["E901"]    # a cluster's bands are a label's
 
 
 def cli(*args, cwd):
