@@ -10,7 +10,9 @@ import pytest
 
 from matc.diagnostics import MatcError
 from matc.engines import bands as bake
-from matc.engines.bands import BakeSettings, bake_array, bake_to_file, metadata
+from matc.engines.bands import BakeSettings, bake_array
+from matc.run.set_baker import bake_to_file, map_encoding
+from matc.imageio.files import metadata
 from matc.ir.context import BakeContext
 from matc.imageio.files import ImageWriter
 
@@ -30,7 +32,7 @@ def serial_file(path, m, settings, kind, engine):
     """The file as one thread writes it: all the pixels, then the write."""
     px = bake_array(m, settings)
     meta = metadata(m, settings, BakeContext(), None, engine)
-    w = ImageWriter(str(path), str(path), bake.encoding_of(settings, kind), settings.channels, settings.width,
+    w = ImageWriter(str(path), str(path), map_encoding(f"x.{kind}", settings.role, settings), settings.channels, settings.width,
                     settings.height, meta)
     for y0 in range(0, settings.height, 3):
         w.write(y0, min(settings.height, y0 + 3), px[y0:y0 + 3])
@@ -91,3 +93,21 @@ def test_progress_is_told_on_the_calling_thread_after_each_band(tmp_path, materi
                  progress=lambda done, total: seen.append((done, total, threading.current_thread().name)))
     me = threading.current_thread().name
     assert seen == [(4, 10, me), (8, 10, me), (10, 10, me)]
+
+
+def test_abandon_returns_when_the_writer_thread_missed_its_wakeup(tmp_path):
+    """A signal's Interrupted, raised in the calling thread inside Queue.put after the
+    item is queued but before the writer thread is woken, left abandon() joining a thread
+    that never woke (a bake on band workers hung for good after SIGINT).  The thread now
+    looks whether it was abandoned while it waits."""
+    from matc.imageio.files import BehindWriter
+
+    class Idle:
+        def write(self, *band):
+            pass
+    w = BehindWriter(Idle())
+    w.waiting.not_empty.notify = lambda n=1: None       # every wakeup from now on lost
+    done = threading.Event()
+    threading.Thread(target=lambda: (w.abandon(), done.set()), daemon=True).start()
+    assert done.wait(60), "abandon() waits for a writer thread that is never woken"
+    assert not w.thread.is_alive()
