@@ -287,6 +287,32 @@ def test_an_analysis_kept_across_a_growing_graph_agrees_with_a_fresh_one():
     assert analysis.range_of(frags, 2) == Range.of(Interval(1.0, 1.0))
 
 
+def test_analyses_in_the_default_context_share_what_they_computed(monkeypatch):
+    # a file's materials compute the same fragments over and over: the second
+    # material's analysis computes nothing the first did, and agrees with it
+    import matc.passes.ranges as R
+    R._SHARED.clear()
+    frags = {1: UV, 2: Color(red=0.5, green=0.25, blue=2), 3: Blender(type=BlendType.MULTIPLY, data_a=1, data_b=2)}
+    first = value_ranges(frags)
+    computed = []
+    real = R._fragment_range
+    monkeypatch.setattr(R, "_fragment_range", lambda *a, **k: computed.append(a[1]) or real(*a, **k))
+    moved = {10 + i: f for i, f in frags.items()}
+    moved[13] = Blender(type=BlendType.MULTIPLY, data_a=11, data_b=12)
+    assert value_ranges(moved) == {10 + i: r for i, r in first.items()}
+    assert computed == []
+    # a scene's analysis computes its own: its light is not the default one
+    lit = BakeContext(lights=(LightSource(color=(2.0, 2.0, 2.0)),))
+    value_ranges(moved, lit)
+    assert computed == [11, 12, 13]
+    # the memory is bounded: past the most kept, what was kept is dropped
+    monkeypatch.setattr(R, "_SHARED_MOST", 2)
+    other = {1: Color(red=0.125, green=0.25, blue=2), 2: Color(red=3, green=3, blue=3),
+             3: Blender(type=BlendType.ADD, data_a=1, data_b=2)}
+    assert value_ranges(other)[3] == Range.of(Interval(3.125, 3.125), Interval(3.25, 3.25), Interval(5.0, 5.0))
+    assert len(R._SHARED) <= 2
+
+
 def _write_image(path, pixels):
     import OpenImageIO as oiio
     h, w, c = pixels.shape

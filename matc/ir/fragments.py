@@ -413,13 +413,16 @@ def _bits(x: float) -> int:
     return struct.unpack("<q", struct.pack("<d", x))[0]
 
 
-def fragment_key(frag: Fragment) -> tuple:
+def fragment_key(frag: Fragment, with_links: bool = True) -> tuple:
     """A hashable identity of what ``frag`` computes: floats by bit pattern, so that
-    -0.0 and 0.0 stay apart and NaN equals NaN."""
+    -0.0 and 0.0 stay apart and NaN equals NaN.  ``with_links=False``: its
+    links only as set or not (what they read is the caller's to add)."""
     out: list = [frag.TYPE]
     for wf in wire_fields(frag):
         v = getattr(frag, wf.name)
-        if wf.kind == REAL:
+        if wf.kind == REF and not with_links:
+            out.append(v is None)
+        elif wf.kind == REAL:
             out.append(_bits(v))
         elif wf.kind == MATRIX16:
             out.append(tuple(_bits(x) for x in v))

@@ -400,8 +400,18 @@ def _memo_key(frag: Fragment, fid: int, got: Mapping[int, Range], leaves: Option
     refs = [getattr(frag, name) for name in link_fields(frag)]
     summed = None if leaves is None else (tuple(fragment_key(r) for r in leaves),
                                           got.get(leaves[0].mapping, UNBOUNDED))
-    return (fragment_key(frag), tuple(got.get(r, UNBOUNDED) if r is not None else None for r in refs),
+    # the links' ids left out (their ranges and repeats are in the key), so
+    # that another material's fragment that computes the same shares the entry
+    return (fragment_key(frag, with_links=False), tuple(got.get(r, UNBOUNDED) if r is not None else None for r in refs),
             tuple(refs.index(r) for r in refs), (fid, frag.name) if isinstance(frag, Alternative) else None, summed)
+
+
+#: The ranges computed in the default context, by memo key (RangeAnalysis):
+#: a range is a function of its key alone there (fragment ids matter only to
+#: alternatives, whose key holds theirs), so analyses may share them.
+_SHARED: dict = {}
+#: Entries kept at most (then all are dropped): bounds the memory of a long server.
+_SHARED_MOST = 200_000
 
 
 class RangeAnalysis:
@@ -420,7 +430,10 @@ class RangeAnalysis:
         self._ns = IntervalMath(_ContextScene(context if context is not None else BakeContext()))
         self._got: dict[int, Range] = {}
         self._of: dict[int, Fragment] = {}      # the fragment each range in _got is of
-        self._known: dict = {}                  # a fragment's memo key -> its range
+        # a fragment's memo key -> its range; in the default context shared by
+        # every analysis in the process, since a file's materials compute the
+        # same constants, noises and blends over and over
+        self._known: dict = _SHARED if context is None else {}
 
     def _fresh(self, fragments: Mapping[int, Fragment], fid) -> bool:
         return fid in self._got and self._of.get(fid) is fragments.get(fid)
@@ -433,6 +446,8 @@ class RangeAnalysis:
             leaves = ramp_sum_leaves(frag, fragments)
             key = _memo_key(frag, fid, self._got, leaves)
             if key not in self._known:
+                if len(self._known) >= _SHARED_MOST:
+                    self._known.clear()
                 self._known[key] = _fragment_range(frag, fid, self._ns, self._got, self.context, leaves)
             self._got[fid] = self._known[key]
             self._of[fid] = frag
