@@ -256,3 +256,52 @@ def test_fmt_diff_of_a_huge_change_is_one_hunk_that_patch_applies(tmp_path):
         (tmp_path / "d.diff").write_bytes(r.out)
         subprocess.run(["patch", "-s", "in.mat", "d.diff"], cwd=tmp_path, check=True, timeout=60)
         assert rs.run_guarded(["fmt", "--check", "in.mat"], cwd=tmp_path, timeout=120).status == 0
+
+
+# --------------------------------------------------------------------------- piece by piece (the language server)
+
+_PIECE_CASES = [
+    'import "a.mat"\nimport "b.mat"\n\n\nimport "c.mat"\n# on d\nimport "d.mat"\n\n# on e\nimport "e.mat"\nfn f(x) = x\n',
+    "# header\n\n# about m\nmaterial m {a = 1\n output color(front: a)}  # after m\n\n\n\n# about n\n\n"
+    "material n {}\n# footer\n\n# last\n",
+    "material a {} material b {}\n",                    # not cut: laid out whole
+    "material a {}\r\n\r\nmaterial b { x = 1 }",          # CRLF, no final newline
+    "material\nsplit {} fn g(x) =\n x\n# end",
+    "fn one(x) = x  # trailing\nfn two(x) = x\n\n\nmaterial m {\n\n    # inner\n    a = [1, # in a list\n 2]\n}\n",
+]
+
+
+@pytest.mark.parametrize("text", _PIECE_CASES)
+def test_piece_by_piece_is_the_whole_layout(text):
+    from matc.frontend.format_pieces import format_by_pieces
+    assert format_by_pieces(text) == format_source(text)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.sampled_from(PROGRAMS), st.randoms(use_true_random=False))
+def test_piece_by_piece_with_comments_and_blank_lines_anywhere(path, rnd):
+    from matc.frontend.format_pieces import format_by_pieces
+    toks = [t for t in _parser().lex(path.read_text(encoding="utf-8"), dont_ignore=True) if t.type != "WS"]
+    out = []
+    for n, t in enumerate(toks):
+        if rnd.random() < 0.2:
+            out.append(rnd.choice([f"  # c{n}\n", f"\n# c{n}\n", f"\n\n# c{n}\n\n", "\n\n", "\n"]))
+        out.append(str(t) + ("\n" if t.type == "COMMENT" else " "))
+    mangled = "".join(out)
+    assert format_by_pieces(mangled, str(path)) == format_source(mangled, str(path))
+
+
+def test_piece_by_piece_lays_out_again_only_what_changed():
+    from matc.frontend.format_pieces import PieceCache, format_by_pieces
+    text = "".join(f"material m{i} {{a={i}\noutput color(front: a)}}\n" for i in range(20))
+    cache, laid = PieceCache(), []
+    real = cache.laid_out
+    cache.laid_out = lambda path, texts, layout: real(path, texts, lambda t: laid.append(t) or layout(t))
+    assert format_by_pieces(text, "doc.mat", None, cache) == format_source(text)
+    assert len(laid) == 20
+    edited = text.replace("a=7", "a=  7")
+    laid.clear()
+    assert format_by_pieces(edited, "doc.mat", None, cache) == format_source(edited)
+    assert laid == ["material m7 {a=  7\noutput color(front: a)}\n"]
+    with pytest.raises(MatcError):
+        format_by_pieces("material m { a = }\n")

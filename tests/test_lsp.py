@@ -51,6 +51,8 @@ async def client(request, lsp_client: LanguageClient):
     got = await lsp_client.initialize_session(T.InitializeParams(capabilities=caps))
     # matc's positions are UTF-16, whatever the client would prefer (Neovim offers UTF-8 first)
     assert got.capabilities.position_encoding in (None, T.PositionEncodingKind.Utf16)
+    assert got.capabilities.document_range_formatting_provider
+    assert got.capabilities.document_on_type_formatting_provider.first_trigger_character == "}"
     yield
     await lsp_client.shutdown_session()
 
@@ -127,6 +129,47 @@ async def test_formatting_is_matc_fmt(client, workdir):
         T.TextDocumentIdentifier(uri(path)), T.FormattingOptions(4, True)))
     assert len(edits) == 1 and edits[0].new_text == format_source(text, str(path))
     assert edits[0].range.start == T.Position(0, 0)
+
+
+def _applied(text: str, edits) -> str:
+    """The text with the edits (sorted, apart, in lines of ASCII) made."""
+    starts = [0] + [i + 1 for i, c in enumerate(text) if c == "\n"]
+
+    def off(p):
+        return starts[p.line] + p.character if p.line < len(starts) else len(text)
+    for e in sorted(edits, key=lambda e: (e.range.start.line, e.range.start.character), reverse=True):
+        text = text[:off(e.range.start)] + e.new_text + text[off(e.range.end):]
+    return text
+
+
+async def test_range_and_on_type_formatting_are_matc_fmt_of_the_range(client, workdir):
+    path = workdir / "ranged.mat"
+    text = ('import "lib.mat"\nimport "lib2.mat"\n\n# on tint\nfn tint(x) = x * 2\n\n\n'
+            "material a{x=1\noutput color(front:x)}\n# on b\nmaterial b{y=tint(2)\n\n\n  output color(front:y)}\n"
+            "\nmaterial c {\n    z = 3\n    output color(front: z)\n}\n# the end\n")
+    await open_doc(client, path, text)
+    doc = T.TextDocumentIdentifier(uri(path))
+    whole = format_source(text, str(path))
+    # the range of material b's second line: b (its comment above it too) is laid out, nothing else
+    edits = await client.text_document_range_formatting_async(T.DocumentRangeFormattingParams(
+        doc, T.Range(T.Position(11, 0), T.Position(11, 1)), T.FormattingOptions(4, True)))
+    assert [(e.range.start.line, e.range.end.line) for e in edits] == [(9, 14)]
+    b_first, b_last = whole.index("# on b"), whole.index("material c")
+    assert edits[0].new_text == "\n" + whole[b_first:b_last].rstrip("\n") + "\n"
+    # a range over every line is the whole format; a formatted material gets no edit
+    edits = await client.text_document_range_formatting_async(T.DocumentRangeFormattingParams(
+        doc, T.Range(T.Position(0, 0), T.Position(20, 0)), T.FormattingOptions(4, True)))
+    assert _applied(text, edits) == whole
+    assert [e.range.start.line for e in edits] == [5, 9]
+    # '}' typed at the end of material a lays out material a
+    edits = await client.text_document_on_type_formatting_async(T.DocumentOnTypeFormattingParams(
+        doc, T.Position(8, 22), "}", T.FormattingOptions(4, True)))
+    assert [(e.range.start.line, e.range.end.line) for e in edits] == [(5, 9)]
+    assert _applied(text, edits).startswith(whole[:whole.index("# on b")].rstrip("\n") + "\n# on b\nmaterial b{")
+    # text that does not parse: no answer, as for the whole document
+    edit(client, uri(path), 2, (16, 8), (16, 9), "")
+    assert await client.text_document_range_formatting_async(T.DocumentRangeFormattingParams(
+        doc, T.Range(T.Position(16, 0), T.Position(16, 1)), T.FormattingOptions(4, True))) is None
 
 
 async def test_hover(client, workdir):

@@ -129,8 +129,6 @@ IMPORTED = _Imported()
 #: it touched (matc.frontend.chunks).  Used on the server's one worker thread;
 #: the server forgets a document when it closes.
 DOCUMENTS = ChunkCache()
-#: The same for the documents as formatted (matc.frontend.format checks its result by parsing it).
-FORMATTED = ChunkCache()
 
 
 def _imported_functions(module: A.Module, path: str, out: dict, seen: set):

@@ -29,11 +29,12 @@ from pygls.lsp.server import LanguageServer
 from pygls.uris import to_fs_path
 
 from matc.version import __version__
-from matc.diagnostics import MatcError, Severity
+from matc.diagnostics import Severity
 from matc.project.fixes import fixes_for, line_starts
 from matc.lsp import features as F
 from matc.lsp import tokens
-from matc.lsp.index import DOCUMENTS, FORMATTED, build_index
+from matc.lsp import formatting as formats
+from matc.lsp.index import DOCUMENTS, build_index
 from matc.lsp.linting import Linters
 from matc.lsp.lint_worker import lint as lint_in_server
 
@@ -268,7 +269,7 @@ async def did_close(ls: MatcServer, params: T.DidCloseTextDocumentParams):
         task.cancel()
     ls.states.pop(uri, None)
     ls.linters.forget(doc_path(uri))
-    for cache in (DOCUMENTS, FORMATTED, TOKENS):
+    for cache in (DOCUMENTS, formats.PIECES, TOKENS):
         ls.worker.submit(cache.forget, doc_path(uri))     # on the thread that uses them
     ls.text_document_publish_diagnostics(T.PublishDiagnosticsParams(uri, []))
 
@@ -436,17 +437,27 @@ async def semantic_tokens(ls: MatcServer, params: T.SemanticTokensParams):
 @guarded("formatting")
 async def formatting(ls: MatcServer, params: T.DocumentFormattingParams):
     def work():
-        from matc.frontend.format import format_source
         st = _source_state(ls, params.text_document.uri)
-        if st is None:
-            return None
-        try:
-            new = format_source(st.text, st.path, (DOCUMENTS, FORMATTED) if st.kept else None)
-        except MatcError:           # syntax errors: matc fmt leaves such a file as it is
-            return None
-        if new == st.text:
-            return []
-        return [T.TextEdit(_whole(st), new)]
+        return st and formats.document_edits(st, _whole(st))
+    return await ls.on_worker(work)
+
+
+@server.feature(T.TEXT_DOCUMENT_RANGE_FORMATTING)
+@guarded("rangeFormatting")
+async def range_formatting(ls: MatcServer, params: T.DocumentRangeFormattingParams):
+    def work():
+        st = _source_state(ls, params.text_document.uri)
+        return st and formats.range_edits(st, params.range.start.line, params.range.end.line)
+    return await ls.on_worker(work)
+
+
+@server.feature(T.TEXT_DOCUMENT_ON_TYPE_FORMATTING,
+                T.DocumentOnTypeFormattingOptions(first_trigger_character=formats.ON_TYPE))
+@guarded("onTypeFormatting")
+async def on_type_formatting(ls: MatcServer, params: T.DocumentOnTypeFormattingParams):
+    def work():
+        st = _source_state(ls, params.text_document.uri)
+        return st and formats.range_edits(st, params.position.line, params.position.line)
     return await ls.on_worker(work)
 
 

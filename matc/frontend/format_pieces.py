@@ -1,0 +1,140 @@
+"""``matc fmt`` one top-level declaration at a time, with the result the
+whole file's (matc.frontend.format.format_source), for an editor: a document
+formatted again after an edit lays out only the declarations that changed,
+and a range (or on-type) format lays out only the declarations it touches.
+
+A file is cut into pieces, one per declaration: piece k runs from the line
+after declaration k-1 ends to the line declaration k ends (the first from
+the file's start, the last to its end).  So each piece holds its
+declaration's own-line comments above it and its trailing comment, which is
+what the layout attaches to it, and nothing the layout attaches elsewhere.
+Laid out alone, a piece gives the lines the whole file's layout gives that
+declaration (the layout of one item reads nothing outside its tokens and
+the comments attached to it); between two pieces the whole layout puts one
+blank line, except between two imports, which stay together unless the
+second's piece starts with a blank line (matc.frontend.format: _item_blank).
+
+Where a declaration starts on the line another ends (``} material b {``),
+the file is not cut: it is laid out whole.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+from matc.diagnostics import MatcError, diag
+from matc.frontend import ast as A
+
+_BLANK = " \t\f\r"
+
+
+@dataclass(frozen=True)
+class Piece:
+    start: int                  # offsets of its text in the file's
+    end: int
+    first_line: int             # 1-based
+    last_line: int
+    text: str
+    after_import: bool          # it is an import, and so is the piece before it
+
+
+def cut(text: str, module: A.Module) -> Optional[list[Piece]]:
+    """The file's pieces (their texts make up ``text``), or None where it
+    cannot be cut (a declaration starts on the line the one before ends)."""
+    items = module.items
+    if not items:
+        return None
+    starts, i = [0], text.find("\n")
+    while i >= 0:
+        starts.append(i + 1)
+        i = text.find("\n", i + 1)
+    out, line, prev = [], 1, None
+    for k, item in enumerate(items):
+        last = len(starts) if k == len(items) - 1 else item.span.end_line
+        if k + 1 < len(items) and not _only_comment(text, starts, item.span):
+            return None         # something after the declaration on its last line: the next one
+        a, b = starts[line - 1], (starts[last] if last < len(starts) else len(text))
+        out.append(Piece(a, b, line, last, text[a:b],
+                         isinstance(item, A.ImportDecl) and isinstance(prev, A.ImportDecl)))
+        line, prev = last + 1, item
+    return out
+
+
+def _only_comment(text: str, starts: list, span) -> bool:
+    """Whether the rest of the line a declaration ends on is blank or a comment."""
+    a = starts[span.end_line - 1] + span.end_col - 1
+    b = starts[span.end_line] - 1 if span.end_line < len(starts) else len(text)
+    rest = text[a:b].lstrip(_BLANK)
+    return not rest or rest.startswith("#")
+
+
+def separator(piece: Piece, k: int) -> str:
+    """What the whole layout puts before piece ``k``'s lines."""
+    if k == 0:
+        return ""
+    if piece.after_import:
+        first = piece.text.split("\n", 1)[0]
+        return "\n" if not first.strip(_BLANK) else ""
+    return "\n"
+
+
+class PieceCache:
+    """Each document's pieces as laid out last time (the formatted text of
+    each piece's text), so that memory stays about that of the open documents."""
+
+    def __init__(self):
+        self._kept: dict[str, dict[str, str]] = {}
+
+    def laid_out(self, path: str, texts: list[str], layout) -> list[str]:
+        """The layout of each text: kept, or ``layout(text)``."""
+        old, new = self._kept.get(path, {}), {}
+        for t in texts:
+            if t not in new:
+                new[t] = old[t] if t in old else layout(t)
+        self._kept[path] = new
+        return [new[t] for t in texts]
+
+    def forget(self, path: str):
+        self._kept.pop(path, None)
+
+
+def format_pieces(text: str, path: str, chunks=None, cache: Optional[PieceCache] = None,
+                  lines: Optional[tuple[int, int]] = None) -> list[tuple[Piece, str]]:
+    """(piece, what the whole file's layout makes of it: the separator and
+    its lines) for every piece, or those that hold a line in ``lines``
+    (first, last: 1-based); one piece, the whole text, where the file cannot
+    be cut.  ``chunks``: a matc.frontend.chunks.ChunkCache for the parse of
+    ``text`` (the document's).  Raises MatcError as format_source does."""
+    from matc.frontend.format import format_source
+    from matc.system.deep import run_deep
+    text = text.replace("\r\n", "\n")
+    module = run_deep(_parsed, text, path, chunks)
+    pieces = cut(text, module)
+    if pieces is None:
+        whole = Piece(0, len(text), 1, text.count("\n") + 1, text, False)
+        return [(whole, format_source(text, path))]
+    chosen = [(k, p) for k, p in enumerate(pieces)
+              if lines is None or (p.first_line <= lines[1] and lines[0] <= p.last_line)]
+    laid = run_deep((cache or PieceCache()).laid_out, path, [p.text for _, p in chosen],
+                    lambda t: _laid_out(t, path))
+    return [(p, separator(p, k) + new) for (k, p), new in zip(chosen, laid)]
+
+
+def format_by_pieces(text: str, path: str = "<input>", chunks=None, cache: Optional[PieceCache] = None) -> str:
+    """format_source(text, path), piece by piece (what ``cache`` kept is not laid out again)."""
+    return "".join(new for _, new in format_pieces(text, path, chunks, cache))
+
+
+def _parsed(text: str, path: str, chunks) -> A.Module:
+    from matc.frontend.chunks import parse_chunked
+    from matc.frontend.parser import parse
+    module, diags = parse(text, path) if chunks is None else parse_chunked(text, path, chunks)
+    if diags or module is None:
+        raise MatcError(diags or [diag("E100", f"{path} cannot be parsed")])
+    return module
+
+
+def _laid_out(piece: str, path: str) -> str:
+    """One piece's layout, on the deep thread already running (format_source would start another)."""
+    from matc.frontend.format import _format
+    return _format(piece, path)[0]
