@@ -64,6 +64,45 @@ def test_chunked_parse_is_the_whole_parse_of_randomly_broken_files(seed):
         assert parsed(*parse_chunked(text, "/x/a.mat", cache)) == parsed(*parse(text, "/x/a.mat")), text
 
 
+FIXTURES = sorted((Path(__file__).resolve().parent).rglob("*.mat"))
+#: Texts at the edges of the lexer and the table: empty, comments only, CRLF,
+#: tabs, no final newline, keywords run into names, deep nesting (E109), a
+#: character no terminal takes, a ramp point's parenthesised position.
+EDGES = ["", "# only a comment", "\r\n\r\n", "material m {\r\n\ta = 1\r\n}", "materialx = 1", "fnord",
+         "material m { a = " + "(" * 300 + "1" + ")" * 300 + " }", "material m { a = " + "-" * 300 + "1 }",
+         "material m { \u00e9 = 1 }", "material m { r = ramp(x) { -2: inf (-1): 0.25 } }",
+         'import "a.mat"\nfn f(a, b,) = [a, b,]\nmaterial m { output color(front: f(1, 2), back: #aBcDeF) }']
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_fast_parse_is_lark_s_parse(seed, monkeypatch):
+    """matc.frontend.fast_parse gives Lark's tree, comments and diagnostics,
+    or hands the text to Lark: the stdlib and every fixture, the edge cases,
+    randomly broken files, from any first line."""
+    import matc.frontend.parser as P
+    from matc.frontend.fast_parse import Unclean
+    rng = random.Random(seed)
+    texts = [p.read_text(encoding="utf-8", errors="replace") for p in STDLIB + FIXTURES]
+    cases = (texts + EDGES if seed == 0 else []) + [mutate(rng, rng.choice(texts), rng.randint(1, 6)) for _ in range(80)]
+    firsts = [rng.choice([1, 1, 7]) for _ in cases]
+    clean = []
+    real = P.parse_clean
+
+    def counted(*a):
+        got = real(*a)
+        clean.append(1)
+        return got
+    monkeypatch.setattr(P, "parse_clean", counted)
+    fast = [parsed(*parse(t, "/x/a.mat", k)) for t, k in zip(cases, firsts)]
+    assert len(clean) > (len(texts) if seed == 0 else 5)         # the fast loop did parse most clean texts
+
+    def refuse(*a):
+        raise Unclean()
+    monkeypatch.setattr(P, "parse_clean", refuse)
+    for t, k, got in zip(cases, firsts, fast):
+        assert parsed(*parse(t, "/x/a.mat", k)) == got, t
+
+
 def test_a_broken_declaration_is_parsed_with_what_its_recovery_runs_into():
     # the unclosed '{' is closed by the next 'material': alone, each chunk would say otherwise
     text = "material a {\n  x = 1\nmaterial b { output color(front: 1) }\nfn f(x) = x\n"

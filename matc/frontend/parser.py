@@ -37,11 +37,12 @@ from lark.lexer import LexerThread
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
 from lark.parsers.lalr_analysis import Shift
 
-from matc.diagnostics import Diagnostic, diag
+from matc.diagnostics import Diagnostic, diag, new_span
 from matc.ir.fragments import Span
 from matc.limits import MAX_NESTING
 from matc.frontend import ast as A
 from matc.frontend.ast import ERROR_NAME
+from matc.frontend.fast_parse import Unclean, parse_clean
 from matc.srgb import hex_to_linear
 
 GRAMMAR_NAME = "matc.lark"
@@ -75,7 +76,7 @@ class _Build(Transformer):
     file = "<input>"
 
     def _sp(self, tok) -> Span:
-        return Span(self.file, tok.line, tok.column, tok.end_line, tok.end_column)
+        return new_span(self.file, tok.line, tok.column, tok.end_line, tok.end_column)
 
     def span_of(self, x) -> Span:
         return x.span if hasattr(x, "span") else self._sp(x)
@@ -591,7 +592,12 @@ def parse(text: str, file: str = "<input>", first_line: int = 1) -> tuple[Option
     _COMMENTS.clear()
     _NESTING.start(text)
     try:
-        items = parser.parse(text, on_error=on_error)
+        try:
+            items = parse_clean(parser, text, first_line)
+        except Unclean:     # a syntax error, or E109: Lark parses again, with the recovery
+            _COMMENTS.clear()
+            _NESTING.start(text)
+            items = parser.parse(text, on_error=on_error)
     except _TooDeep as e:
         _COMMENTS.clear()
         diags.append(diag("E109", f"nested more than {MAX_NESTING} levels deep (brackets and minus signs)",
