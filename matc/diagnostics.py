@@ -30,6 +30,19 @@ class Span:
         return f"{self.file}:{self.line}:{self.col}"
 
 
+def new_span(file: str, line: int, col: int, end_line: int, end_col: int) -> Span:
+    """``Span(file, line, col, end_line, end_col)`` at half the cost: a frozen
+    dataclass's own __init__ sets each field through object.__setattr__, and
+    the parser makes one or two spans a token."""
+    s = _NEW(Span)
+    d = s.__dict__
+    d["file"], d["line"], d["col"], d["end_line"], d["end_col"] = file, line, col, end_line, end_col
+    return s
+
+
+_NEW = object.__new__
+
+
 class Severity(IntEnum):
     NOTE = 0
     WARNING = 1

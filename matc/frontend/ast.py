@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Optional, Union
 
+from matc.diagnostics import new_span
 from matc.ir.fragments import Span
 
 
@@ -20,7 +21,7 @@ ERROR_NAME = "<error>"
 
 
 def join(a: Span, b: Span) -> Span:
-    return Span(a.file, a.line, a.col, b.end_line, b.end_col)
+    return new_span(a.file, a.line, a.col, b.end_line, b.end_col)
 
 
 @dataclass(eq=False, repr=False, match_args=False, slots=True)
