@@ -9,7 +9,8 @@
    runs interleaved so both see the same machine.  Each figure is the median
    CPU time (user + system) of the child, which a loaded machine disturbs far
    less than wall time; the best wall time is printed beside it.
-2. N generated stdlib-size files in one `matc lint DIR` process: cold
+2. N generated stdlib-size files, each importing common.mat (beside them),
+   in one `matc lint DIR` process: cold
    (--no-cache) and warm (a second run over a filled cache), wall time, with
    the number of cores.
 3. What the lint path imports: numpy, OpenImageIO, and on a warm run lark.
@@ -32,19 +33,18 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 TEMPLATE = '''# generated material {i}
-fn tint(x, c) = x * c
+import "common.mat"
 
 material gen{i} {{
-    uv    = geometry("map_u", "map_v", "")
-    n     = noise({noise}, uv * {scale})
+    n     = noise({noise}, uv_scaled({scale}))
     veins = ramp(n, channel: red, mode: {mode}) {{
         0.0: rgb({a}, {a}, 0.12)
         0.5: #d9d9cc
         1.0: rgb(1, 1, 1)
     }}
-    lit   = tint(veins, light(direct_and_ambient, falloff: {f}))
+    shade = tint(veins, light(direct_and_ambient, falloff: {f}))
     gloss = reflection(falloff: 0.2) * {g}
-    output color(front: lit + gloss, back: lit)
+    output color(front: shade + gloss, back: shade)
     output displacement(front: n * 0.02)
 }}
 '''
@@ -148,6 +148,8 @@ def corpus(d: Path, env: dict, n: int) -> None:
     rnd = random.Random(1)
     top = d / "corpus"
     top.mkdir()
+    # every file imports it, as the stdlib's materials do
+    shutil.copy(ROOT / "matc" / "data" / "stdlib_materials" / "common.mat", top / "common.mat")
     for i in range(n):
         (top / f"gen{i:04}.mat").write_text(TEMPLATE.format(
             i=i, noise=rnd.choice(["perlin", "point", "perlin_signed"]), scale=rnd.randint(2, 16),

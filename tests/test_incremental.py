@@ -101,6 +101,20 @@ def test_the_fast_parse_is_lark_s_parse(seed, monkeypatch):
     monkeypatch.setattr(P, "parse_clean", refuse)
     for t, k, got in zip(cases, firsts, fast):
         assert parsed(*parse(t, "/x/a.mat", k)) == got, t
+    # the formatter's lexing, comments and white space kept, is Lark's too
+    from matc.frontend.fast_parse import lex_all
+
+    def toks(got):
+        return [(t.type, str(t), t.start_pos, t.line, t.column, t.end_line, t.end_column, t.end_pos) for t in got]
+    lexed = 0
+    for t in cases:
+        try:
+            fast_toks = toks(lex_all(P._parser(), t))
+        except Unclean:
+            continue
+        lexed += 1
+        assert fast_toks == toks(P._parser().lex(t, dont_ignore=True)), t
+    assert lexed > len(cases) // 2
 
 
 def test_a_broken_declaration_is_parsed_with_what_its_recovery_runs_into():

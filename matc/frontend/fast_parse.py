@@ -82,44 +82,59 @@ def _is_its_child(cb) -> bool:
     return type(cb) is ExpandSingleChild
 
 
-def _run(parser: Lark, text: str, first_line: int):
-    match, lex_callbacks, ignore, newline_types, states, callbacks, start_state, end_state = _parts(parser)
-    state_stack, value_stack = [start_state], []
+def _tokens(parts, text: str, first_line: int, keep_ignored: bool):
+    """Lark's basic lexer: its tokens (with ``keep_ignored``, white space and
+    comments too, as ``Lark.lex(text, dont_ignore=True)``), its line and
+    column counting, its callbacks; then the end token.  Raises Unclean at
+    a character no terminal takes."""
+    match, lex_callbacks, ignore, newline_types = parts[:4]
     new_token = Token._future_new
     line, line_start, pos, n, last = first_line, 0, 0, len(text), None
-    while True:
-        if pos < n:
-            m = match(text, pos)
-            if m is None:
-                raise Unclean()
-            value, type_, end = m.group(0), m.lastgroup, m.end()
-            ignored = type_ in ignore
-            if ignored and type_ not in lex_callbacks:
-                if type_ in newline_types:
-                    k = value.rfind("\n")
-                    if k >= 0:
-                        line += value.count("\n")
-                        line_start = pos + k + 1
-                pos = end
-                continue
-            line0, col0 = line, pos - line_start + 1
-            if type_ in newline_types:
-                k = value.rfind("\n")
-                if k >= 0:
-                    line += value.count("\n")
-                    line_start = pos + k + 1
-            tok = new_token(type_, value, pos, line0, col0, line, end - line_start + 1, end)
+    while pos < n:
+        m = match(text, pos)
+        if m is None:
+            raise Unclean()
+        value, type_, end = m.group(0), m.lastgroup, m.end()
+        ignored = type_ in ignore and not keep_ignored
+        line0, col0 = line, pos - line_start + 1
+        if type_ in newline_types:
+            k = value.rfind("\n")
+            if k >= 0:
+                line += value.count("\n")
+                line_start = pos + k + 1
+        if ignored and type_ not in lex_callbacks:
             pos = end
-            if type_ in lex_callbacks:
-                tok = lex_callbacks[type_](tok)
-            if ignored:
-                continue
-            if not isinstance(tok, Token):
-                raise Unclean()
-            last, is_end = tok, False
-        else:
-            tok = Token.new_borrow_pos("$END", "", last) if last is not None else Token("$END", "", 0, 1, 1)
-            is_end = True
+            continue
+        tok = new_token(type_, value, pos, line0, col0, line, end - line_start + 1, end)
+        pos = end
+        if type_ in lex_callbacks:
+            tok = lex_callbacks[type_](tok)
+        if ignored:
+            continue
+        if not isinstance(tok, Token):
+            raise Unclean()
+        last = tok
+        yield tok
+    yield Token.new_borrow_pos("$END", "", last) if last is not None else Token("$END", "", 0, 1, 1)
+
+
+def lex_all(parser: Lark, text: str) -> list:
+    """``list(parser.lex(text, dont_ignore=True))`` for a text every
+    character of which a terminal takes (Unclean otherwise)."""
+    try:
+        return list(_tokens(_parts(parser), text, 1, True))[:-1]
+    except Unclean:
+        raise
+    except Exception as e:
+        raise Unclean() from e
+
+
+def _run(parser: Lark, text: str, first_line: int):
+    parts = _parts(parser)
+    states, callbacks, start_state, end_state = parts[4:]
+    state_stack, value_stack = [start_state], []
+    for tok in _tokens(parts, text, first_line, False):
+        is_end = tok.type == "$END"
         kind = tok.type
         while True:
             op = states[state_stack[-1]].get(kind)

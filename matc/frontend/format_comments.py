@@ -72,9 +72,14 @@ class CommentPlacement:
 
     # ------------------------------------------------------------------ tokens
     def _lex(self):
+        from matc.frontend.fast_parse import Unclean, lex_all
         from matc.frontend.parser import _parser
         pending: list[A.Comment] = []
-        for tok in _parser().lex(self.text, dont_ignore=True):
+        try:
+            toks = lex_all(_parser(), self.text)
+        except Unclean:
+            toks = _parser().lex(self.text, dont_ignore=True)
+        for tok in toks:
             if tok.type == "WS":
                 continue
             if tok.type == "COMMENT":
