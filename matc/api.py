@@ -25,8 +25,9 @@ What the runs take and give, all exported here: ContextOptions (the scene and
 the options over it), BakeSettings (label, side, size, samples, precision,
 pixel_type, bits, compression, mipmap, engine, tileable), MapOptions (normal
 strength and convention, height range), PreviewSettings, TimeRange and
-DisplayTransform; BakeResult (a file a bake wrote), TextureSet and WrittenMap
-(a set's files), SamplingChoice (what --samples auto chose), Bench, BenchRow and
+DisplayTransform; BakeResult (a file a bake wrote: Baked.result, and each map
+of BakedSet.results), TextureSet and WrittenMap (a set's files),
+SamplingChoice (what --samples auto chose), Bench, BenchRow and
 Recommendation (what bench measured).  A set's packages are
 ``packages={"gltf": path, "mtlx": path}``.
 """

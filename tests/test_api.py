@@ -85,6 +85,12 @@ def test_a_set_takes_its_packages_by_kind(tmp_path):
                         packages={"gltf": str(tmp_path / "m.gltf")})
     assert res.ok, res.diagnostics
     assert (tmp_path / "m.gltf").is_file() and (tmp_path / "m_normal.png").is_file()
+    # what it gives is the API's own types, each file a BakeResult as a single bake's is
+    (ts,) = res.sets
+    assert isinstance(ts, matc.TextureSet) and all(isinstance(m, matc.WrittenMap) for m in ts.maps)
+    got = res.results["m"]
+    assert set(got) == {m.map for m in ts.maps} and all(isinstance(r, matc.BakeResult) for r in got.values())
+    assert got["albedo"].path == str(tmp_path / "m_albedo.png") and got["albedo"].constant == (1.0, 0.0, 0.0)
     bad = matc.bake_set(matc.Source(src, "m.mat"), str(tmp_path / "m_{map}.png"), packages={"usd": "m.usd"})
     assert [d.code for d in bad.diagnostics] == ["E901"] and "usd" in bad.diagnostics[0].message
 

@@ -140,17 +140,6 @@ def test_parens_at_max_nesting_compile_and_format(tmp_path):
 
 
 @pytest.mark.slow
-def test_min_nested_80000_deep_is_a_diagnostic(tmp_path):
-    """80,000 nested min() are 80,002 fragments: E209, found while lowering."""
-    src = tmp_path / "min.mat"
-    src.write_text("material m {\n    output color(front: " + "min(" * 80_000 + "0.5" + ", 1)" * 80_000 + ")\n}\n")
-    r = matc("lint", "-f", "json", src)
-    assert_clean(r, ok=(1,))
-    diags = json.loads(r.stdout)["diagnostics"]
-    assert [d["code"] for d in diags] == ["E209"] and diags[0]["location"]["line"] == 2
-
-
-@pytest.mark.slow
 def test_binding_chain_is_not_nesting(tmp_path):
     """55,000 bindings x_i = x_(i-1) * x_(i-1): 55,001 fragments, nothing nested."""
     src = tmp_path / "chain.mat"
@@ -372,6 +361,9 @@ DEEP_INPUTS = {
     "bytes-clamps-200": _deep_bytes(200),
     "bytes-clamps-5000": _deep_bytes(5000),
 }
+#: What the front end finds in a deep input, and at which line: 80,000 nested min() are 80,002 fragments, more
+#: than 16-bit ids number (E209, found while lowering).
+DEEP_DIAGNOSTIC = {"mat-min-80000": ("E209", 2)}
 DEEP_COMMANDS = {"compile-json": ["compile", "P", "--target", "json"], "compile-glsl": ["compile", "P", "--target",
                                                                                         "glsl"],
                  "lint": ["lint", "P"], "import": ["import", "P"], "fmt-check": ["fmt", "--check", "P"],
@@ -392,6 +384,11 @@ def test_deep_nesting_is_handled_or_refused_with_a_diagnostic(case, command, tmp
     run = rs.run_guarded(cwd=tmp_path, argv=argv, timeout=120)
     rs.assert_kept(run, input_bytes=size, names=(path,))
     assert not rs.touched(before, rs.snapshot(tmp_path), ("o.png",))
+    if case in DEEP_DIAGNOSTIC and command in ("lint", "compile-json", "compile-glsl", "bake"):
+        # the front end's finding, at its line, and no other (an 80,000-deep run costs ~10 CPU s: none is run twice)
+        code, line = DEEP_DIAGNOSTIC[case]
+        assert run.status == 1 and re.findall(rb"\[([EW]\d{3})\]", run.out + run.err) == [code.encode()], run.text
+        assert f"{path}:{line}:".encode() in run.out + run.err, run.text
 
 
 # --------------------------------------------------------------------------- the deep stack under an address-space limit

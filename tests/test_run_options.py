@@ -28,19 +28,28 @@ LIT = "material m { output color(front: rgb(1, 0, 0) * light()) }\n"
 TIMED = 'material m { output color(front: rgb(1, 0, 0) * animation("t")) }\n'
 APPROX = 'material m {\n    u = geometry("map_u", "map_u", "map_u")\n    output color(front: clamp(sin(u * 6), 0, 1))\n}\n'
 SCENE_B = '{"alternative": "b"}'
+TWO = "material red { output color(front: rgb(1, 0, 0)) }\nmaterial blue { output color(front: rgb(0, 0, 1)) }\n"
+LABELS = "material m {\n    output color(front: rgb(1, 0, 0))\n    output other(front: rgb(0, 0, 1))\n}\n"
+SIDES = "material m { output color(front: rgb(1, 0, 0), back: rgb(0, 0, 1)) }\n"
+BITMAP = 'material m { output color(texture(4, geometry("map_u", "map_v"))) }\n'
 
 COMMANDS = ("bake", "set", "preview", "bench")
 
 # The options a build target takes, as its manifest spells them (matc-build(1)).
 BUILD_KEYS = {"--alternative": "alternative", "--scene": "scene", "--light": "lights", "--environment": "environment",
-              "--time": "time", "--layer": "layers"}
+              "--time": "time", "--layer": "layers", "--bitmap": "bitmaps", "--side": "side", "-m": "materials",
+              "--label": "maps"}
+#: The keys that are lists in a manifest, and those that replace the target's own (the rest are added).
+LISTS = ("lights", "layers", "bitmaps", "materials", "maps")
+TARGET = {"sources": ["m.mat"], "maps": ["color"], "sizes": ["4"], "formats": ["exr"], "samples": 1}
 
 
-def _args(command: str, tmp) -> list:
+def _args(command: str, tmp, options: list) -> list:
     if command == "bake":
         return ["bake", "m.mat", "-o", "out.exr", "--size", "4", "--samples", "1"]
-    if command == "set":
-        return ["bake", "m.mat", "--map", "color", "-o", "out_{map}.exr", "--size", "4", "--samples", "1"]
+    if command == "set":        # a label is a map of the set (its --label is a single bake's)
+        maps = [] if "--label" in options else ["--map", "color"]
+        return ["bake", "m.mat", *maps, "-o", "out_{map}.exr", "--size", "4", "--samples", "1"]
     if command == "preview":
         return ["preview", "m.mat", "-o", "out.exr", "--size", "16", "--samples", "1"]
     return ["bench", "m.mat", "--sizes", "8", "--samples", "1", "--precision", "float32", "--memory", "off",
@@ -49,21 +58,25 @@ def _args(command: str, tmp) -> list:
 
 def _build(tmp, options: list):
     """``matc build`` of one target with ``options`` (command-line pairs) as its manifest keys."""
-    keys = {}
+    keys, given = dict(TARGET), set()
     for flag, value in zip(options[::2], options[1::2]):
         key = BUILD_KEYS[flag]
         value = float(value) if key == "time" else value
-        keys[key] = keys.get(key, []) + [value] if key in ("lights", "layers") else value
+        if key in LISTS:
+            keys[key] = (keys.get(key, []) if key in given else []) + [value]
+        else:
+            keys[key] = value
+        given.add(key)
     lines = "".join(f"{k} = {json.dumps(v)}\n" for k, v in keys.items())
-    (tmp / "matc.toml").write_text('[build]\nout = "out.{ext}"\n[[build.target]]\nsources = ["m.mat"]\n'
-                                   'maps = ["color"]\nsizes = ["4"]\nformats = ["exr"]\nsamples = 1\n' + lines)
+    (tmp / "matc.toml").write_text('[build]\nout = "out.{ext}"\n[[build.target]]\n' + lines)
     return run_matc("build", cwd=tmp, text=True)
 
 
-def _pixel(command: str, tmp) -> np.ndarray:
+def _pixel(command: str, tmp, options: tuple = ()) -> np.ndarray:
     """The colour the command made: a bake's first pixel, the preview's centre."""
     import OpenImageIO as oiio
-    path = tmp / ("out_color.exr" if command == "set" else "out.exr")
+    mapped = options[options.index("--label") + 1] if "--label" in options else "color"
+    path = tmp / (f"out_{mapped}.exr" if command == "set" else "out.exr")
     px = oiio.ImageBuf(str(path)).get_pixels(oiio.FLOAT)
     return px[px.shape[0] // 2, px.shape[1] // 2, :3] if command == "preview" else px[0, 0, :3]
 
@@ -74,37 +87,52 @@ def run(command: str, tmp, material: str, *options: str, files: dict = {}):
         (tmp / name).write_text(text)
     if command == "build":
         return _build(tmp, list(options))
-    return run_matc(*_args(command, tmp), *options, cwd=tmp, text=True)
+    if command == "set" and "--label" in options:
+        at = options.index("--label")
+        options = (*options[:at], "--map", *options[at + 1:])
+    return run_matc(*_args(command, tmp, list(options)), *options, cwd=tmp, text=True)
 
 
 def _dominant(px) -> str:
     return "black" if max(px) < 1e-6 else "rgb"[int(np.argmax(px))]
 
 
-# option -> (material, its arguments, extra files, what the pixels show, what bench's rows show)
+def _bench_shows(report: dict, key: str):
+    """What bench's JSON report says of ``key``: the alternatives its rows ran, or a field of the report."""
+    return {row["alternative"] for row in report["rows"]} if key == "alternative" else report[key]
+
+
+# option -> (material, its arguments, extra files, what the pixels show, (what bench's report shows of a
+# key, the value)); commands that do not take the option are left out (preview has no --side: it draws both)
 TABLE = {
     "--alternative over the scene's choice": (ALT, ["--scene", "s.json", "--alternative", "a"], {"s.json": SCENE_B},
-                                              "r", {"a"}),
-    "--alternative without a scene": (ALT, ["--alternative", "b"], {}, "b", {"b"}),
+                                              "r", ("alternative", {"a"})),
+    "--alternative without a scene": (ALT, ["--alternative", "b"], {}, "b", ("alternative", {"b"})),
     "the scene's alternative": (ALT, ["--scene", "s.json"], {"s.json": SCENE_B}, "b", None),
     "--light and --environment": (LIT, ["--light", "none", "--environment", "uniform:0,0,0"], {}, "black", None),
     "--light": (LIT, ["--light", "directional:0,0,1:0,1,0", "--environment", "uniform:0,0,0"], {}, "black", None),
     "--time": (TIMED, ["--time", "0"], {}, "black", None),
+    "-m": (TWO, ["-m", "blue"], {}, "b", ("material", "blue")),
+    "--label": (LABELS, ["--label", "other"], {}, "b", ("output", "other")),
+    "--side": (SIDES, ["--side", "back"], {}, "b", ("side", "back")),
 }
+TAKES = {"--side": ("bake", "set", "bench", "build")}
 
 
 @pytest.mark.parametrize("command", (*COMMANDS, "build"))
 @pytest.mark.parametrize("option", TABLE)
 def test_an_option_means_the_same_in_every_command(tmp_path, option, command):
-    material, options, files, shows, bench_paths = TABLE[option]
-    if command == "bench" and bench_paths is None:
+    material, options, files, shows, bench_shows = TABLE[option]
+    if command not in TAKES.get(option, (command,)):
+        pytest.skip(f"matc {command} has no {option}")
+    if command == "bench" and bench_shows is None:
         pytest.skip("bench reports errors, not pixels: nothing of this option to see")
     r = run(command, tmp_path, material, *options, files=files)
     assert r.returncode == 0, r.stderr
     if command == "bench":
-        assert {row["alternative"] for row in json.loads(r.stdout)["rows"]} == bench_paths
+        assert _bench_shows(json.loads(r.stdout), bench_shows[0]) == bench_shows[1]
     else:
-        assert _dominant(_pixel(command, tmp_path)) == shows
+        assert _dominant(_pixel(command, tmp_path, tuple(options))) == shows
 
 
 @pytest.mark.parametrize("command", (*COMMANDS, "build"))
@@ -115,6 +143,32 @@ def test_a_layer_option_gives_every_command_what_it_reads(tmp_path, command):
     assert given.returncode == 0, given.stderr
     if command != "bench":
         assert _pixel(command, tmp_path) == pytest.approx([0.25] * 3, abs=1e-3)
+
+
+@pytest.mark.parametrize("command", (*COMMANDS, "build"))
+def test_a_bitmap_option_gives_every_command_its_image(tmp_path, command):
+    import OpenImageIO as oiio
+    oiio.ImageBuf(np.full((2, 2, 3), [0.0, 0.0, 1.0], dtype=np.float32)).write(str(tmp_path / "blue.exr"))
+    lacking = run(command, tmp_path, BITMAP)
+    assert lacking.returncode == 1 and "bitmap node 4" in lacking.stderr and "[E700]" in lacking.stderr
+    given = run(command, tmp_path, BITMAP, "--bitmap", "4=blue.exr")
+    assert given.returncode == 0, given.stderr
+    if command != "bench":
+        assert _dominant(_pixel(command, tmp_path)) == "b"
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_an_input_format_option_reads_the_file_as_it_says(tmp_path, command):
+    import matc
+    graph = matc.compile(matc.Source(TWO, "two.mat"), target="json", materials=["blue"]).output.decode()
+    as_source = run(command, tmp_path, graph, "--input-format", "mat")     # m.mat holds a JSON graph
+    assert as_source.returncode == 1 and "error:" in as_source.stderr
+    r = run(command, tmp_path, graph, "--input-format", "json")
+    assert r.returncode == 0, r.stderr
+    if command == "bench":
+        assert json.loads(r.stdout)["material"] == "blue"
+    else:
+        assert _dominant(_pixel(command, tmp_path)) == "b"
 
 
 @pytest.mark.parametrize("command", COMMANDS)

@@ -14,7 +14,7 @@ from matc.limits import MAX_SAMPLES
 from matc.run.presets import PRESETS
 from matc.commands.common import show
 from matc.commands.options import (FINITE, INPUT_KINDS, SAMPLES, SIZE, LABEL_RENAMES, Renamed, RenamedOptions,
-                                   approx_error_option, color_option, input_kind)
+                                   approx_error_option, color_option, context_options, input_kind)
 
 
 class _Progress:
@@ -90,21 +90,10 @@ class _Progress:
               help="A tiled, mip-mapped .exr, as engines and renderers stream (.tx always is; a .ktx2 holds "
                    "its levels either way); written in bands like any other file, at any size.")
 @click.option("--engine", default="auto", show_default=True, help=run.engine_help())
-@click.option("--scene", type=click.Path(dir_okay=False), help="A scene file (JSON): see matc-bake(1).")
-@click.option("--layer", "layers", multiple=True, metavar="NAME=SOURCE",
-              help="A geometry layer of the bake plane: SOURCE is u, v, x, y, z, position, normal, a number, "
-                   "r,g,b, or none (repeatable).")
-@click.option("--bitmap", "bitmaps", multiple=True, metavar="NODE=FILE",
-              help="The image a bitmap node reads (any format OpenImageIO reads; repeatable); "
-                   "default: bitmaps/NODE.png beside the material, if there is one.")
-@click.option("--light", "lights", multiple=True, metavar="SPEC",
-              help="directional:X,Y,Z[:R,G,B], point:X,Y,Z[:R,G,B] or none; replaces the default light "
-                   "(repeatable).")
-@click.option("--environment", metavar="SPEC", help="uniform:R,G,B, sky:R,G,B:R,G,B (zenith:ground) or image:FILE.")
+@context_options
 @click.option("--normal", metavar="X,Y,Z", help="The plane's normal (default 0,0,1).")
 @click.option("--view", metavar="X,Y,Z", help="Direction from the plane to the viewer (default 0,0,1).")
 @click.option("--alternative", type=click.Choice(["a", "b"]), help="Which path every alternative takes (default a).")
-@click.option("--time", "time_", type=FINITE, help="The value of animation fragments (default 0).")
 @click.option("--tileable", is_flag=True,
               help="Opposite edges meet: noise over u and v becomes periodic (W720 names what cannot tile).")
 @click.option("--shrink-constant", is_flag=True, help="Write a bake whose pixels are all equal as 1x1.")
@@ -194,9 +183,10 @@ def _report_sets(res, report: str, quiet: bool) -> None:
     if not quiet and res.ok:
         for name, choice in res.sampling.items():
             click.echo(f"matc bake: {display(name)}: {choice.describe()}", err=True)
-        for name, baked in res.baked.items():       # auto: the engine that could not bake it, as a single bake says
-            if baked.note:
-                click.echo(f"matc bake: {display(name)}: {baked.note}", err=True)
+        for name, results in res.results.items():   # auto: the engine that could not bake it, as a single bake says
+            note = next((r.note for r in results.values() if r.note), "")
+            if note:
+                click.echo(f"matc bake: {display(name)}: {note}", err=True)
     if report == "json" and res.ok:
         click.echo(_json([_set_json(ts) for ts in res.sets], res.engine))
 

@@ -72,7 +72,6 @@ def _single(source, out, settings, material, context, normal, view, input_format
 
 def _baked(got, out: Optional[str]) -> Baked:
     """A single bake's result, of the set of one map that made it."""
-    from matc.engines.bands import BakeResult
     res = Baked(diagnostics=got.diagnostics, material=got.materials[0] if got.materials else None,
                 imports=got.imports, shipped_bitmaps=got.shipped_bitmaps)
     if res.material is None:
@@ -80,11 +79,8 @@ def _baked(got, out: Optional[str]) -> Baked:
     res.sampling = got.sampling.get(res.material)
     if res.material in got.pixels:
         res.pixels = next(iter(got.pixels[res.material].values()))
-    baked = got.baked.get(res.material)
-    if baked is not None and baked.written is not None:
-        (sink,) = baked.sinks.values()
-        res.result = BakeResult(out, *sink.size, baked.written.maps[0].channels, sink.same.value(), baked.seconds,
-                                baked.engine, baked.note)
+    if out is not None and res.material in got.results:
+        (res.result,) = got.results[res.material].values()
     return res
 
 
@@ -96,11 +92,11 @@ def prepare_bake(source, out: Optional[str] = None, *, settings=None, material: 
     tile the context, choose the samples.  The job is None when the result's
     diagnostics say why it cannot bake; a map that is not an output label of
     the material (albedo, a derived map) has no job: a cluster bakes labels."""
-    from matc.run.set_run import BakedSet, _prepare, plan_samples
+    from matc.run.set_run import BakedSet, plan_samples, prepare_request
     req = _single(source, out, settings, material, context, normal, view, input_format, None)
     got = BakedSet()
     try:
-        prepared = _prepare(source, req, got)
+        prepared = prepare_request(source, req, got)
         if prepared is None:
             return _baked(got, out), None
         [(mat, plan)], layout = prepared

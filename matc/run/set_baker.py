@@ -213,7 +213,7 @@ class SetBaked:
     engine: str                             # the engine that baked it (auto resolved)
     description: str                        # what the files' matc:engine says
     note: str                               # auto: why the engine it chose first could not bake it
-    sinks: dict                             # map -> _Sink (constancy, size written)
+    results: dict                           # map -> BakeResult (its path None when baked to arrays)
 
 
 def _sinks(job: SetBake, to_arrays: bool, engine: str) -> dict:
@@ -383,7 +383,10 @@ def bake_set_plan(job: SetBake, paths: Optional[dict] = None, *,
         if eng is not None:
             eng.close()     # bake_bands closes it too; closing twice is harmless
     pixels = {n: s.whole for n, s in sinks.items()} if paths is None else None
-    return SetBaked(written, pixels, time.perf_counter() - t0, name, description, note, sinks)
+    seconds = time.perf_counter() - t0
+    results = {m.name: BakeResult(None if paths is None else paths[m.name], *sinks[m.name].size, m.channels,
+                                  sinks[m.name].same.value(), seconds, name, note) for m in job.plan.maps}
+    return SetBaked(written, pixels, seconds, name, description, note, results)
 
 
 def bake_to_file(material, settings: BakeSettings, path: str, context=None, *,
@@ -410,9 +413,7 @@ def bake_to_file(material, settings: BakeSettings, path: str, context=None, *,
     got = bake_set_plan(SetBake(plan, settings, MapOptions(), material.name, source_sha256, single=True),
                         {label: path}, progress=progress, follow_links=follow_links, band_points=band_points,
                         bands=bands)
-    sink = got.sinks[label]
-    return BakeResult(path, *sink.size, plan.maps[0].channels, sink.same.value(), got.seconds, got.engine,
-                      got.note)
+    return got.results[label]
 
 
 def _heights(plan: SetPlan) -> list:

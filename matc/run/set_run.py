@@ -40,7 +40,7 @@ class BakedSet(Outcome):
     sampling: dict = field(default_factory=dict)    # material -> SamplingChoice, for --samples auto
     materials: tuple = ()               # the names of the materials baked, once chosen
     shipped_bitmaps: tuple = ()         # the bitmaps/ files beside the source that the bake reads
-    baked: dict = field(default_factory=dict)       # material -> matc.run.set_baker.SetBaked
+    results: dict = field(default_factory=dict)     # material -> {map: matc.engines.bands.BakeResult}
 
 
 def file_name_part(name: str) -> str:
@@ -298,7 +298,7 @@ class SetRequest:
     follow_links: bool = True           # single: False for a name made of a pattern (matc build)
 
 
-def _prepare(source, req: SetRequest, got: BakedSet) -> Optional[tuple]:
+def prepare_request(source, req: SetRequest, got: BakedSet) -> Optional[tuple]:
     """Everything before the pixels, for sets and single bakes alike: the
     request checked, the source compiled, the materials chosen, every output
     guarded and checked, each material's plan checked and tiled.  (plans,
@@ -354,9 +354,9 @@ def _bake_plans(got: BakedSet, req: SetRequest, plans: list, layout: SetLayout, 
         chosen = plan_samples(plan, req.settings, mine, req.single)
         if chosen.sampling is not None:
             got.sampling[mat.name] = chosen.sampling
-        baked = got.baked[mat.name] = bake_set_plan(
-            SetBake(plan, chosen, req.map_options, mat.name, sha, single=req.single), mine, progress=rows,
-            follow_links=layout.follow_maps)
+        baked = bake_set_plan(SetBake(plan, chosen, req.map_options, mat.name, sha, single=req.single), mine,
+                              progress=rows, follow_links=layout.follow_maps)
+        got.results[mat.name] = baked.results
         got.engine = got.engine or baked.description
         if baked.written is None:
             got.pixels[mat.name] = baked.pixels
@@ -375,7 +375,7 @@ def run_request(source, req: SetRequest) -> BakedSet:
     (sets, packages and single bakes)."""
     got = BakedSet()
     try:
-        prepared = _prepare(source, req, got)
+        prepared = prepare_request(source, req, got)
         if prepared is not None:
             _bake_plans(got, req, *prepared, sha256(source) if req.out is not None else None)
     except MatcError as e:
