@@ -18,6 +18,7 @@ import os
 import struct
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -383,18 +384,25 @@ def test_the_mean_of_equal_samples_is_that_sample_even_past_the_largest_sum(dtyp
 
 
 @pytest.mark.parametrize("samples, engine", [("1", "numpy"), ("4", "numpy"), ("auto", "numpy"), ("4", "gl")])
-def test_a_supersampled_constant_infinity_stays_infinite(tmp_path, samples, engine):
+@pytest.mark.parametrize("scale, signs, constant", [
+    # each channel past the largest value: every sample's height is inf, and so is their mean (it was NaN)
+    ("10", ("", "", ""), {"numpy": "inf", "gl": "inf"}),
+    # channels near the largest value whose sum overflows: the height is their mean, not inf
+    ("1", ("", "", "-"), {"numpy": "3.33333333e+307", "gl": "9.99999968e+37"})])
+def test_a_supersampled_constant_infinity_stays_infinite(tmp_path, samples, engine, scale, signs, constant):
     if engine == "gl":
         require_gl()
     src = tmp_path / "k.mat"
-    src.write_text('material m {\n    output displacement(front: geometry("k", "k", "k"))\n}\n')
+    src.write_text(f'material m {{\n    output displacement(front: geometry("k", "k", "k") * {scale})\n}}\n')
     out = tmp_path / "k.exr"
     big, precision = ("1e308", "float64") if engine == "numpy" else ("3e38", "float32")
-    r = matc("bake", str(src), "-o", str(out), "--label", "displacement", "--size", "4",
-             "--layer", f"k={big},{big},-{big}", "--precision", precision, "--samples", samples,
-             "--engine", engine, text=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")      # numpy's overflow warning was printed raw (the cast to the file's float32)
+        r = matc("bake", str(src), "-o", str(out), "--label", "displacement", "--size", "4",
+                 "--layer", "k=" + ",".join(s + big for s in signs), "--precision", precision, "--samples", samples,
+                 "--engine", engine, text=True)
     assert r.returncode == 0, r.output
-    assert "constant (inf)" in r.output
+    assert f"constant ({constant[engine]})" in r.output, r.output
 
 
 @pytest.mark.parametrize("args", [["--samples", str(limits.MAX_SAMPLES), "--size", "16x2"],

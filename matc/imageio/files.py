@@ -142,7 +142,8 @@ def to_file_values(px: np.ndarray, encoding: Encoding) -> np.ndarray:
     """Linear pixels as the file stores them: integers clipped to [0, 1] (NaN
     as 0), sRGB-encoded for colour; floats as they are."""
     if not encoding.integer:
-        return np.ascontiguousarray(px, dtype=np.float32)
+        with np.errstate(over="ignore"):        # a float64 value past float32's range is inf in the file
+            return np.ascontiguousarray(px, dtype=np.float32)
     top = 255.0 if encoding.pixel_type == "uint8" else 65535.0
     with np.errstate(all="ignore"):
         if encoding.srgb:
