@@ -160,6 +160,37 @@ def test_a_push_packs_its_commands_to_the_datagram_size_and_its_echoes_are_taken
         t.sock.close()
 
 
+def test_a_datagram_that_is_not_exactly_our_echoes_is_read_command_by_command():
+    """The whole-datagram step (mirror._echoed_run) takes a datagram only when all
+    of it is the echoes of consecutive creates in flight; a cut-short one, or one
+    with another client's version of a fragment in it, is read one command at a
+    time: ours taken, theirs applied as theirs, the cut reported."""
+    m = sync.place(_big(60), 1, {})
+    ids = sorted(m.slots)[:10]
+    theirs = m.slots[ids[5]][:-1] + b"\x01"                  # another client's blue for id 6
+    for body, taken, foreign in ((b"".join(m.slots[f] for f in ids)[:-3], 9, []),
+                                 (b"".join(theirs if f == ids[5] else m.slots[f] for f in ids), 5,
+                                  [(ids[5], theirs)])):
+        s, t, _ = _offline_session()
+        try:
+            node = s.nodes[1] = MaterialNode(1, 1, "big", subscribed=True)
+            s.send_creates(node, ids, [m.slots[f] for f in ids], [m.fragments[f] for f in ids], destroys=False)
+            events = t._receive(crypto.xor_body((2).to_bytes(4, "big") + body, t.key))
+            for ev in events:
+                s._apply(ev)
+            assert codec.Taken(taken) in events
+            assert node.foreign == foreign
+            assert [f for f in ids if not node.ours[f]] == [f for f in ids if node.slots.get(f) == m.slots[f]]
+            if foreign:
+                # ours after theirs went the general way too, and each id holds what the datagram said
+                assert all(node.slots[f] == m.slots[f] for f in ids if f != ids[5]) and node.slots[ids[5]] == theirs
+            else:
+                assert sorted(node.slots) == ids[:9] and node.ours[ids[9]]     # the cut one still in flight
+                assert [d.code for d in t.diagnostics] == ["W942"]
+        finally:
+            t.sock.close()
+
+
 def test_the_waits_for_silence_follow_the_shortest_round_trip_from_the_first_ack():
     from matc.verse import session as S
     s, t, sent = _offline_session()

@@ -5,6 +5,8 @@ echoes in it.  matc.verse.session's Session is a Mirror.
 """
 from __future__ import annotations
 
+import itertools
+import operator
 import time
 from dataclasses import dataclass, field
 from typing import Optional
@@ -70,6 +72,11 @@ class Mirror:
         many).  None: none at ``at``; read it the general way."""
         end, count, head, node, touched = len(data), 0, None, None, []
         inline = self.on_fragment is None
+        if inline:
+            node, took = _echoed_run(self.nodes, data, at)
+            if took:
+                node.changed_at = time.monotonic()
+                return end, took
         while at + 7 <= end and data[at] == codec.CMD_FRAGMENT_CREATE:
             if head is None or not data.startswith(head, at):
                 # another node than the one in hand (head: its command byte and node id)
@@ -139,6 +146,51 @@ class Mirror:
             node.foreign.append((fid, raw))
         if self.on_fragment is not None:
             self.on_fragment(node, fid, raw)
+
+
+_FIRST, _SECOND = operator.itemgetter(0), operator.itemgetter(1)
+
+
+def _echoed_run(nodes: dict, data: bytes, at: int) -> tuple[Optional[MaterialNode], int]:
+    """(node, how many) where the rest of ``data`` from ``at`` is exactly the
+    echoes of one create in flight each for consecutive ids of one node (a
+    push's echoes nearly always are: the test host keeps the order, the
+    reference server's hash-bucket queue did for 97 of 100 here), stored in
+    whole-list steps; (None, 0) where it is not, and nothing is stored: the
+    caller reads the datagram command by command."""
+    end = len(data)
+    if at + 7 > end:
+        return None, 0
+    node = nodes.get(int.from_bytes(data[at + 1:at + 5], "big"))
+    if node is None or not node.subscribed or node.listing:
+        return None, 0
+    ours, fid = node.ours, data[at + 5] << 8 | data[at + 6]
+    first = ours.get(fid)
+    if not first or len(first) != 1 or first[0][1] is None:
+        return None, 0
+    size = len(first[0][0])
+    count, odd = divmod(end - at, size)             # as many as fit if all are as long as the first
+    if odd or count < 2 or fid + count > 0xFFFF:
+        return None, 0
+    # the last is the echo of the last id's create: else the lists are not worth making (a
+    # material of fragments of several types, whose commands differ in length, nearly always)
+    last = ours.get(fid + count - 1)
+    if not last or last[0][0] is None or not data.startswith(last[0][0], end - size):
+        return None, 0
+    fids = range(fid, fid + count)
+    sents = list(map(ours.get, fids))
+    if None in sents or set(map(len, sents)) != {1}:
+        return None, 0
+    pairs = list(map(_FIRST, sents))
+    raws, frags = list(map(_FIRST, pairs)), list(map(_SECOND, pairs))
+    if any(map(operator.is_, frags, itertools.repeat(None))) or data[at:] != b"".join(raws):
+        return None, 0
+    # what the loop of _take_echoes does for each, for all of them
+    list(map(list.clear, sents))
+    node.slots.update(zip(fids, raws))
+    node.fragments.update(zip(fids, frags))
+    node.high = max(node.high, fids[-1])
+    return node, count
 
 
 def _candidates(node: MaterialNode, fid: int):
