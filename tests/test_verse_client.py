@@ -191,6 +191,30 @@ def test_a_datagram_that_is_not_exactly_our_echoes_is_read_command_by_command():
             t.sock.close()
 
 
+def test_a_newer_command_to_an_address_replaces_the_queued_one_and_the_one_to_resend():
+    def view(fid):
+        return b"\x44\x00\x00\x00\x01" + fid.to_bytes(2, "big") + b"\x05"
+    s, t, sent = _offline_session()
+    try:
+        t.send_many([view(1), view(2), view(3)])
+        t.send(codec.fragment_destroy(1, 2))            # replaces view(2), still queued
+        t.flush()
+        assert t.queued == 0
+        body = crypto.xor_body(sent[0], t.key)[4:]
+        assert body == view(1) + view(3) + codec.fragment_destroy(1, 2)
+        pid = int.from_bytes(sent[0][:4], "big")
+        t.send(codec.fragment_destroy(1, 3))            # replaces view(3), in flight
+        assert t.queued == 1
+        t._requeue(t.unacked.pop(pid))                  # as a NAK of it does
+        del sent[:]
+        t.flush()
+        body = crypto.xor_body(sent[0], t.key)[4:]
+        assert body == view(1) + codec.fragment_destroy(1, 2) + codec.fragment_destroy(1, 3)
+        assert t.idle is False and t.queued == 0 and len(t.unacked) == 1
+    finally:
+        t.sock.close()
+
+
 def test_the_waits_for_silence_follow_the_shortest_round_trip_from_the_first_ack():
     from matc.verse import session as S
     s, t, sent = _offline_session()

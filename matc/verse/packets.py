@@ -12,7 +12,7 @@ import time
 from bisect import bisect_left, bisect_right
 from collections import deque
 from dataclasses import dataclass
-from itertools import accumulate, islice
+from itertools import accumulate, chain
 from typing import Optional
 
 from matc.verse import codec
@@ -25,14 +25,15 @@ ACK_REPEATS = 3
 MAX_COMMAND = MAX_DATAGRAM - 4 - 15         # room left for the packet id and three ACKs
 U32 = struct.Struct(">I")
 _SMALLEST = 8               # a fragment destroy's bytes; a shorter command is looked at in a second batch
-_ADDRESS, _GEN, _COMMAND = operator.itemgetter(0), operator.itemgetter(1), operator.itemgetter(2)
+_COMMANDS = operator.itemgetter(2)
+_HEAD, _FIRST_BYTE = operator.itemgetter(slice(0, 7)), operator.itemgetter(0)
 _same = operator.eq
 
 
 @dataclass
 class _Sent:
     at: float
-    commands: list            # [(address, generation, bytes)]
+    commands: list            # [(addresses, generations, commands)]: the queue's runs it carried, in order
     size: int
 
 
@@ -58,6 +59,8 @@ class Packets:
         self.rtt = 0.05                     # smoothed seconds from a datagram to its ACK ...
         self.rtt_measured = False           # ... until the first ACK, a guess
         self.rtt_min: Optional[float] = None    # the shortest: the path and the server's turn, no queueing
+        # runs of commands queued by one send_many each: [addresses, generations, commands, where the
+        # unsent rest starts]; never an empty one, so an empty queue is one with nothing to send
         self.queue: deque = deque()
         self.generation: dict = {}
         self._gen = 0
@@ -83,14 +86,22 @@ class Packets:
         if max(map(len, commands)) > MAX_COMMAND:
             raise ValueError("command too long for a datagram")
         fragment, address = codec.CMD_FRAGMENT_CREATE, codec.address
-        addrs = [c[:7] if c[0] == fragment else address(c) for c in commands]
+        if all(map(fragment.__eq__, map(_FIRST_BYTE, commands))):
+            addrs = list(map(_HEAD, commands))          # a fragment command's address: its first 7 bytes
+        else:
+            addrs = [c[:7] if c[0] == fragment else address(c) for c in commands]
         gens = range(self._gen + 1, self._gen + 1 + len(commands))
         self._gen += len(commands)
         if None in addrs:       # a command every copy of which counts (node_create of a new node)
             self.generation.update((a, g) for a, g in zip(addrs, gens) if a is not None)
         else:
             self.generation.update(zip(addrs, gens))    # a later command to an address wins, as it should
-        self.queue.extend(zip(addrs, gens, commands))
+        self.queue.append([addrs, gens, commands, 0])
+
+    @property
+    def queued(self) -> int:
+        """Commands waiting to be sent (replaced ones among them until they are looked at)."""
+        return sum(len(run[2]) - run[3] for run in self.queue)
 
     @property
     def lossy(self) -> bool:
@@ -119,7 +130,7 @@ class Packets:
         pid = self.out_id
         self.out_id = (self.out_id + 1) & 0xFFFFFFFF or 1
         if carried:
-            size = sum(map(len, map(_COMMAND, carried)))
+            size = sum(map(len, chain.from_iterable(map(_COMMANDS, carried))))
             self.unacked[pid] = _Sent(now, carried, size)
             self.unacked_bytes += size
             self.stats.command_bytes_out += size
@@ -128,41 +139,48 @@ class Packets:
     def _fill(self, body: bytearray) -> list:
         """Move queued commands into ``body`` while they fit in one datagram and
         the window is not full (the last may overshoot it, as the reference's
-        does): the commands carried.  Replaced ones are dropped here.
+        does): the runs carried, [(addresses, generations, commands)].
+        Replaced ones are dropped here.
 
-        A datagram's worth is looked at as one batch (its sizes summed by
-        accumulate, its cut found by bisect, its generations compared by
-        map): the per-command loop is only for a batch with a replaced
-        command in it."""
+        A datagram's worth of a run is looked at as one batch (its sizes
+        summed by accumulate, its cut found by bisect, its generations
+        compared by map) and taken by slicing the run's lists: no Python step
+        per command, and no item per command in the queue; the per-command
+        loop is only for a batch with a replaced command in it."""
         queue, carried = self.queue, []
         room = MAX_DATAGRAM - 4 - len(body)
         window = WINDOW_BYTES - self.unacked_bytes - len(body)
+        generation = self.generation.get
         while queue and window > 0 and room > 0:
+            run = queue[0]
+            addrs, gens, cmds, pos = run
             # a look of what fits if the rest are as long as the first (a push's are), a few more
-            batch = list(islice(queue, 0, room // max(len(queue[0][2]), _SMALLEST) + 4))
-            sizes = list(accumulate(map(len, map(_COMMAND, batch))))
+            batch = cmds[pos:pos + room // max(len(cmds[pos]), _SMALLEST) + 4]
+            sizes = list(accumulate(map(len, batch)))
             # as many as fit in the room, and no more once the window is reached
             k = min(bisect_right(sizes, room), bisect_left(sizes, window) + 1)
             if k == 0:
                 break
-            batch = batch[:k]
-            generation = self.generation.get
-            if all(map(_same, map(generation, map(_ADDRESS, batch)), map(_GEN, batch))) or \
-                    None in map(_ADDRESS, batch) and self._all_current(batch):
-                for _ in range(k):
-                    queue.popleft()
-                carried += batch
+            a, g = addrs[pos:pos + k], gens[pos:pos + k]
+            if pos + k < len(cmds):
+                run[3] = pos + k
+            else:
+                queue.popleft()
+            if all(map(_same, map(generation, a), g)) or None in a and self._all_current(a, g):
+                carried.append((a, g, batch[:k] if k < len(batch) else batch))
                 room -= sizes[k - 1]
                 window -= sizes[k - 1]
                 continue
-            # one or more of the batch were replaced: drop those, and look again
-            kept = [item for item in [queue.popleft() for _ in range(k)] if self._current(item[0], item[1])]
-            queue.extendleft(reversed(kept))
-        body += b"".join(map(_COMMAND, carried))
+            # one or more of the batch were replaced: drop those, and look again at the rest
+            kept = [i for i in range(k) if self._current(a[i], g[i])]
+            if kept:
+                queue.appendleft([[a[i] for i in kept], [g[i] for i in kept], [batch[i] for i in kept], 0])
+        for _, _, c in carried:
+            body += b"".join(c)
         return carried
 
-    def _all_current(self, batch) -> bool:
-        return all(self._current(a, g) for a, g, _ in batch)
+    def _all_current(self, addrs, gens) -> bool:
+        return all(map(self._current, addrs, gens))
 
     def _due_naks(self, now: float) -> list[int]:
         return [p for p, (t, _) in self.naks.items() if t <= now]
@@ -182,10 +200,15 @@ class Packets:
                 self.naks[pid] = (now + 0.15, left - 1)
 
     def _requeue(self, sent: _Sent) -> None:
+        """A datagram's commands queued again, first, those not replaced since."""
         self.unacked_bytes -= sent.size
-        for addr, gen, cmd in reversed(sent.commands):
-            if self._current(addr, gen):
-                self.queue.appendleft((addr, gen, cmd))
+        for a, g, c in reversed(sent.commands):
+            if not self._all_current(a, g):
+                kept = [i for i in range(len(c)) if self._current(a[i], g[i])]
+                if not kept:
+                    continue
+                a, g, c = [a[i] for i in kept], [g[i] for i in kept], [c[i] for i in kept]
+            self.queue.appendleft([a, g, c, 0])
 
     def _resend_stale(self, now: float) -> None:
         after = min(max(RESEND_AFTER, 6 * self.rtt), 3.0)

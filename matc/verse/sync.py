@@ -195,7 +195,7 @@ def _send_round(session: Session, node: MaterialNode, layout: Layout) -> int:
         session.send_creates(node, take, list(map(layout.slots.__getitem__, take)),
                              list(map(layout.fragments.__getitem__, take)), destroys=False)
         i += len(take)
-        while len(t.queue) >= CHUNK:        # what the window holds back: wait for ACKs, not a sleep
+        while t.queued >= CHUNK:        # what the window holds back: wait for ACKs, not a sleep
             session.pump(0.01)
     session.send_fragments(node, [(f, None, None) for f in destroy])
     return len(create) + len(destroy)
