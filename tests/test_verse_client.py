@@ -47,6 +47,16 @@ def test_rsa_round_trip_and_xor_stream_are_their_own_inverse():
     assert crypto.xor_body(enc, key) == dgram
 
 
+def test_the_xor_stream_of_every_length_is_the_byte_rule():
+    key = os.urandom(64)
+    for pid in (2, 70, 127):
+        for n in (1, 2, 63, 64, 65, 700, 1495, 1496, 1497, 3000):
+            body = os.urandom(n)
+            enc = crypto.xor_body(pid.to_bytes(4, "big") + body, key)
+            off = key[pid % 64]
+            assert enc[4:] == bytes(b ^ key[(j + 4 + off) % 64] for j, b in enumerate(body))
+
+
 @pytest.mark.parametrize("body", [
     b"\x44\x00\x00\x00\x01\x00",                     # cut inside m_fragment_create
     b"\x63rest",                                     # unknown command id

@@ -86,9 +86,14 @@ def xor_body(datagram: bytes, key: bytes) -> bytes:
         return bytes(datagram)
     packet_id = int.from_bytes(datagram[:4], "big")
     n = len(datagram) - 4
-    stream = _keystream(key, key[packet_id % KEY_BYTES], max(n, _STREAM) // KEY_BYTES + 1)
+    off = key[packet_id % KEY_BYTES]
+    if n <= _STREAM:
+        # the stream's first n bytes as a number: the top n of the cached _STREAM bytes' number
+        stream = _stream_number(key, off) >> ((_STREAM - n) << 3)
+    else:
+        stream = int.from_bytes(_keystream(key, off, n // KEY_BYTES + 1)[:n], "big")
     # one big-integer XOR per datagram, never a Python loop over its bytes
-    body = int.from_bytes(datagram[4:], "big") ^ int.from_bytes(stream[:n], "big")
+    body = int.from_bytes(datagram[4:], "big") ^ stream
     return datagram[:4] + body.to_bytes(n, "big")
 
 
@@ -102,3 +107,10 @@ def _keystream(key: bytes, off: int, repeats: int) -> bytes:
     offset (a session has 64 offsets), not once per datagram."""
     start = (4 + off) % KEY_BYTES
     return (key[start:] + key[:start]) * repeats
+
+
+@functools.lru_cache(maxsize=256)
+def _stream_number(key: bytes, off: int) -> int:
+    """The first _STREAM bytes of _keystream(key, off) as one big-endian
+    number (the conversion was a third of a datagram's XOR)."""
+    return int.from_bytes(_keystream(key, off, _STREAM // KEY_BYTES + 1)[:_STREAM], "big")
