@@ -112,8 +112,9 @@ def push_all(session: Session, work: list, *, verify: bool = True, limit: Option
 @contextmanager
 def _no_gc_passes():
     """The cyclic collector paused while a push runs, and put back as it was.
-    A push makes a few short-lived containers per fragment (queue items, the
-    per-id records of what is in flight), all freed by reference counting;
+    A push makes a few containers per fragment (the per-id records of what
+    is in flight, the mirror's entries), the short-lived ones freed by
+    reference counting;
     but every 700 of them start a collection, and the older generations'
     walk the whole heap, the material's 65,000 fragments with it: 116 of the
     138 ms that recording 65,000 fragments as sent took (matc/verse/session.py
