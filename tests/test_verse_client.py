@@ -47,6 +47,16 @@ def test_rsa_round_trip_and_xor_stream_are_their_own_inverse():
     assert crypto.xor_body(enc, key) == dgram
 
 
+def test_the_xor_stream_of_every_length_is_the_byte_rule():
+    key = os.urandom(64)
+    for pid in (2, 70, 127):
+        for n in (1, 2, 63, 64, 65, 700, 1495, 1496, 1497, 3000):
+            body = os.urandom(n)
+            enc = crypto.xor_body(pid.to_bytes(4, "big") + body, key)
+            off = key[pid % 64]
+            assert enc[4:] == bytes(b ^ key[(j + 4 + off) % 64] for j, b in enumerate(body))
+
+
 @pytest.mark.parametrize("body", [
     b"\x44\x00\x00\x00\x01\x00",                     # cut inside m_fragment_create
     b"\x63rest",                                     # unknown command id
@@ -156,6 +166,61 @@ def test_a_push_packs_its_commands_to_the_datagram_size_and_its_echoes_are_taken
         assert {f: node.slots[f] for f in sorted(m.slots)[:40]} == {f: m.slots[f] for f in sorted(m.slots)[:40]}
         assert not node.foreign and all(not node.ours[f] for f in sorted(m.slots)[:40])
         assert t.acks[-1][1:] == [packets.ACK_REPEATS, False]      # acknowledged as carrying commands, at once
+    finally:
+        t.sock.close()
+
+
+def test_a_datagram_that_is_not_exactly_our_echoes_is_read_command_by_command():
+    """The whole-datagram step (mirror._echoed_run) takes a datagram only when all
+    of it is the echoes of consecutive creates in flight; a cut-short one, or one
+    with another client's version of a fragment in it, is read one command at a
+    time: ours taken, theirs applied as theirs, the cut reported."""
+    m = sync.place(_big(60), 1, {})
+    ids = sorted(m.slots)[:10]
+    theirs = m.slots[ids[5]][:-1] + b"\x01"                  # another client's blue for id 6
+    for body, taken, foreign in ((b"".join(m.slots[f] for f in ids)[:-3], 9, []),
+                                 (b"".join(theirs if f == ids[5] else m.slots[f] for f in ids), 5,
+                                  [(ids[5], theirs)])):
+        s, t, _ = _offline_session()
+        try:
+            node = s.nodes[1] = MaterialNode(1, 1, "big", subscribed=True)
+            s.send_creates(node, ids, [m.slots[f] for f in ids], [m.fragments[f] for f in ids], destroys=False)
+            events = t._receive(crypto.xor_body((2).to_bytes(4, "big") + body, t.key))
+            for ev in events:
+                s._apply(ev)
+            assert codec.Taken(taken) in events
+            assert node.foreign == foreign
+            assert [f for f in ids if not node.ours[f]] == [f for f in ids if node.slots.get(f) == m.slots[f]]
+            if foreign:
+                # ours after theirs went the general way too, and each id holds what the datagram said
+                assert all(node.slots[f] == m.slots[f] for f in ids if f != ids[5]) and node.slots[ids[5]] == theirs
+            else:
+                assert sorted(node.slots) == ids[:9] and node.ours[ids[9]]     # the cut one still in flight
+                assert [d.code for d in t.diagnostics] == ["W942"]
+        finally:
+            t.sock.close()
+
+
+def test_a_newer_command_to_an_address_replaces_the_queued_one_and_the_one_to_resend():
+    def view(fid):
+        return b"\x44\x00\x00\x00\x01" + fid.to_bytes(2, "big") + b"\x05"
+    s, t, sent = _offline_session()
+    try:
+        t.send_many([view(1), view(2), view(3)])
+        t.send(codec.fragment_destroy(1, 2))            # replaces view(2), still queued
+        t.flush()
+        assert t.queued == 0
+        body = crypto.xor_body(sent[0], t.key)[4:]
+        assert body == view(1) + view(3) + codec.fragment_destroy(1, 2)
+        pid = int.from_bytes(sent[0][:4], "big")
+        t.send(codec.fragment_destroy(1, 3))            # replaces view(3), in flight
+        assert t.queued == 1
+        t._requeue(t.unacked.pop(pid))                  # as a NAK of it does
+        del sent[:]
+        t.flush()
+        body = crypto.xor_body(sent[0], t.key)[4:]
+        assert body == view(1) + codec.fragment_destroy(1, 2) + codec.fragment_destroy(1, 3)
+        assert t.idle is False and t.queued == 0 and len(t.unacked) == 1
     finally:
         t.sock.close()
 
