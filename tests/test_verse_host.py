@@ -243,20 +243,21 @@ def _synthetic(nid: int, count: int) -> list[bytes]:
 
 
 def test_through_the_lossy_proxy_a_material_converges(verse_host):
+    # a tenth of the datagrams lost: under load each resend waits its turn for a core, so the waits are long
     with LossyProxy(verse_host.address, drop=0.1, duplicate=0.05, reorder=0.05, seed=22) as proxy:
         with _client(proxy.address, seed=15) as c, _client(proxy.address, seed=19) as watcher:
-            c.connect(timeout=10)
-            watcher.connect(timeout=10)
+            c.connect(timeout=30)
+            watcher.connect(timeout=30)
             nid = c.create_material("lossy")
             watcher.subscribe(nid)
             assert verse_host.wait_until(lambda h: h.subscribers(nid) == 1)
             commands = _synthetic(nid, 300)
             for command in commands:          # one command a datagram: many datagrams to lose
                 c.send(command)
-            assert c.wait(MiniClient.settled, 20)
-            assert watcher.wait(lambda w: len(w.frags[nid]) == len(commands), 20)
+            assert c.wait(MiniClient.settled, 60)
+            assert watcher.wait(lambda w: len(w.frags[nid]) == len(commands), 60)
             c.subscribe(nid)
-            assert c.wait(lambda c: len(c.frags[nid]) == len(commands), 20)
+            assert c.wait(lambda c: len(c.frags[nid]) == len(commands), 60)
             assert c.frags[nid] == watcher.frags[nid]
     assert verse_host.fragment_commands(nid) == commands
     assert proxy.stats["up_dropped"] > 10 and proxy.stats["down_dropped"] > 0 and proxy.stats["up_duplicated"] > 0

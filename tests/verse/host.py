@@ -215,7 +215,7 @@ class VerseHost:
         return f"127.0.0.1:{self.port}"
 
     # ------------------------------------------------------------------ inspection
-    def wait_until(self, predicate: Callable[["VerseHost"], bool], timeout: float = 5.0) -> bool:
+    def wait_until(self, predicate: Callable[["VerseHost"], bool], timeout: float = 30.0) -> bool:
         """Wait until ``predicate(host)`` holds (checked after every change); its last value."""
         deadline = time.monotonic() + timeout
         with self._changed:

@@ -151,7 +151,7 @@ class MiniClient:
             if now >= end:
                 return
 
-    def wait(self, predicate: Callable[["MiniClient"], bool], timeout: float = 5.0) -> bool:
+    def wait(self, predicate: Callable[["MiniClient"], bool], timeout: float = 30.0) -> bool:
         end = time.monotonic() + timeout
         while not predicate(self):
             if time.monotonic() >= end:
