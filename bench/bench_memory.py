@@ -1,5 +1,5 @@
-"""Peak memory of big bakes, texture sets, height maps, mipmaps, animated
-previews and contact sheets, per size.
+"""Peak memory of big bakes, texture sets, height maps, mipmaps, previews,
+animated previews and contact sheets, per size.
 
     python bench/bench_memory.py [--sizes 1024,2048,4096] [--cases set,height,...]
 
@@ -57,6 +57,8 @@ CASES = {
                                     "--samples", "1"]),
     "mipmap": ("one map, .tx", ["bake", "{src}", "-o", "{out}/m.tx", "--size", "{n}", "--samples", "1",
                                 "--engine", "numpy"]),
+    "preview": ("preview, a still, .png", ["preview", "{src}", "-o", "{out}/p.png", "--size", "{n}", "--samples",
+                                           "1"]),
     "animation": (f"preview, {FRAMES} frames, .gif", ["preview", "{anim}", "-o", "{out}/a.gif", "--size", "{n}",
                                                      "--samples", "1", "--animate", "0:1", "--frames",
                                                      str(FRAMES)]),

@@ -282,3 +282,43 @@ def test_cli_scene_that_renders_only_the_front_gives_a_whole_sphere(tmp_path):
     assert "[N704]" in res.stderr
     assert read_png(both)[1][r, c].tolist() == [0, 0, 255]
     assert read_png(front)[1][r, c].tolist() == [255, 0, 0]
+
+
+MOVING = 'material mv {\n    output color(front: rgb(1, 0.5, 0.2) * light() + reflection() * 0.3 + ' \
+         'rgb(0.1, 0.2, 0.3) * animation("t"))\n}\n'
+
+
+@pytest.mark.parametrize("name, frames, exposure", [("p.png", 0, 0.0), ("p.png", 0, 1.5), ("p.exr", 0, 0.0),
+                                                     ("p.gif", 0, 0.0), ("a.gif", 3, 0.0), ("a.gif", 2, -1.0)])
+def test_a_preview_encoded_band_by_band_is_byte_for_byte_the_one_kept_whole(tmp_path, monkeypatch, name, frames,
+                                                                           exposure):
+    """The command line's preview is encoded a band at a time as it is
+    rendered and keeps no linear pixels; the API's keeps them: the files are
+    the same bytes (here in bands of 5 rows)."""
+    from matc.imageio.tonemap import DisplayTransform
+    monkeypatch.setattr(pv, "BAND_SAMPLES", 48 * 4 * 5)
+    mat = material(MOVING, tmp_path)
+    settings = pv.PreviewSettings(size=48, samples=4, animate=pv.TimeRange(0.0, 1.0, frames) if frames else None,
+                                  display=DisplayTransform(exposure=exposure))
+    kept = pv.preview_to_file(mat, str(tmp_path / f"kept_{name}"), settings)
+    assert kept.shape == (48, 48, 3)
+    assert pv.preview_to_file(mat, str(tmp_path / f"streamed_{name}"), settings, keep_pixels=False) is None
+    assert (tmp_path / f"kept_{name}").read_bytes() == (tmp_path / f"streamed_{name}").read_bytes()
+
+
+def test_a_streamed_still_holds_a_band_not_the_picture(tmp_path):
+    """Written band by band, a still's allocations do not grow with its size
+    past a band (1024² and 2048², four and sixteen bands); keeping the pixels
+    adds a linear frame (2048² x 24 bytes, 96 MiB)."""
+    import tracemalloc
+    mat = material('material m { output color(front: rgb(1, 0.5, 0.2) * light()) }\n', tmp_path)
+    pv.preview_to_file(mat, str(tmp_path / "warm.png"), pv.PreviewSettings(size=16, samples=1))  # the studio image
+    peaks = {}
+    for size, keep in ((1024, False), (2048, False), (2048, True)):
+        tracemalloc.start()
+        pv.preview_to_file(mat, str(tmp_path / f"{size}{keep}.png"), pv.PreviewSettings(size=size, samples=1),
+                           keep_pixels=keep)
+        peaks[size, keep] = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+    assert peaks[2048, False] < peaks[1024, False] + (4 << 20), peaks
+    assert peaks[2048, True] > peaks[2048, False] + 2048 * 2048 * 20, peaks     # most of a float64 frame

@@ -95,7 +95,7 @@ def command(files, out, sheet, columns, material, label, size, samples, precisio
                                input_format=input_kind(input_format), columns=columns)
     else:
         res = api.render_preview(files[0], out, settings=settings, material=material, context=options,
-                                 input_format=input_kind(input_format))
+                                 input_format=input_kind(input_format), pixels=False)
     show(res.diagnostics, color)
     raise SystemExit(res.exit_status())
 

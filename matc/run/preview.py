@@ -345,15 +345,30 @@ def render(material: Material, settings: PreviewSettings = PreviewSettings(),
            context: Optional[BakeContext] = None) -> np.ndarray:
     """The preview's linear colour, (height, width, 3) float64; NaN pixels are NAN_COLOR.
     Raises MatcError for what the context lacks (E700/E703) or a missing output (E701)."""
+    size, height = settings.shape
+    out = np.empty((height, size, 3), dtype=np.float64)
+    for y0, y1, px in render_rows(material, settings, context):
+        out[y0:y1] = px
+    return out
+
+
+def render_rows(material: Material, settings: PreviewSettings = PreviewSettings(),
+                context: Optional[BakeContext] = None) -> Iterator:
+    """The preview's linear colour a band of rows at a time, top to bottom:
+    (first row, end row, (rows, width, 3) float64), NaN pixels NAN_COLOR.  The
+    checks (E700, E701, E703) are made here, before the first band."""
+    prepared = _prepared(material, settings, context)
+    return _rows(material, settings, *prepared)
+
+
+def _rows(material: Material, settings: PreviewSettings, context, has_front, has_back, cut, prepared) -> Iterator:
     from matc.engines.bands import sample_mean
-    context, has_front, has_back, cut, prepared = _prepared(material, settings, context)
     dt = PRECISIONS[settings.precision]
     (size, height), k2 = settings.shape, settings.samples
-    out = np.empty((height, size, 3), dtype=np.float64)
     step = max(1, BAND_SAMPLES // (size * k2))
-    with np.errstate(all="ignore"):
-        for y0 in range(0, height, step):
-            y1 = min(height, y0 + step)
+    for y0 in range(0, height, step):
+        y1 = min(height, y0 + step)
+        with np.errstate(all="ignore"):
             x, y = sample_grid(size, k2, (y0, y1), height)
             kind = classify(x, y, has_front, has_back, cut)
             col = np.empty((len(x), 3), dtype=np.float64)
@@ -369,8 +384,8 @@ def render(material: Material, settings: PreviewSettings = PreviewSettings(),
                     pts[f"layer:{_layer_name(fid)}"] = behind(frag, pts, side, context).astype(dt)
                 col[sel] = evaluate(m, settings.label, side, points=pts, context=context, dtype=dt)
             px = sample_mean(col.reshape(y1 - y0, size, k2, 3), 2, col.dtype)
-            out[y0:y1] = np.where(np.isnan(px).any(axis=2, keepdims=True), np.asarray(NAN_COLOR), px)
-    return out
+            px = np.where(np.isnan(px).any(axis=2, keepdims=True), np.asarray(NAN_COLOR), px)
+        yield y0, y1, px            # outside the errstate: the caller's own code runs between bands
 
 
 def srgb_bytes(linear: np.ndarray) -> np.ndarray:
@@ -447,22 +462,32 @@ def write_frames(frames: Iterable, path: str, metadata: Optional[dict] = None,
     """Write linear frames as one image (one frame) or an animated GIF of
     ``fps`` frames a second.  ``frames``: a list, or ``count`` frames made
     as they are written (each is encoded and let go before the next)."""
+    count = len(frames) if count is None else count
+    fmt, attrs, encode = file_encoding(path, metadata, display, fps, count)
+    # map, not a generator expression: that would keep each linear frame while the next one is rendered
+    _write(map(encode, frames), path, fmt, attrs, count=count)
+
+
+def file_encoding(path: str, metadata: Optional[dict], display: Optional[DisplayTransform],
+                  fps: Optional[float], count: int) -> tuple:
+    """(pixel type, metadata, linear -> file pixels) of a preview of ``count``
+    frames written to ``path``: .exr linear half, .png and .gif 8 bits through
+    ``display`` or sRGB-encoded; E901 for several frames but to a .gif.  Per
+    pixel, so a band is encoded as the whole image would be."""
     import OpenImageIO as oiio
     import fractions
     kind = image_kind(path)
-    count = len(frames) if count is None else count
     attrs = dict(metadata or {})
     if kind == "exr":
         if count > 1:
             raise MatcError([diag("E901", f"an animated preview is a .gif, not {path}")])
         attrs["compression"] = "zip"
-        return _write(map(_half_input, frames), path, oiio.HALF, attrs)
-    # map, not a generator expression: that would keep each linear frame while the next one is rendered
+        return oiio.HALF, attrs, _half_input
     if display is None:
-        data = map(srgb_bytes, frames)
+        encode = srgb_bytes
         attrs["oiio:ColorSpace"] = "sRGB"
     else:
-        data = map(display.apply, frames)
+        encode = display.apply
         attrs.update(display.metadata())
     if kind == "gif" and fps is not None:
         rate = fractions.Fraction(fps).limit_denominator(1000)
@@ -470,7 +495,7 @@ def write_frames(frames: Iterable, path: str, metadata: Optional[dict] = None,
         attrs["gif:LoopCount"] = 0          # loop for ever
     elif count > 1:
         raise MatcError([diag("E901", f"an animated preview is a .gif, not {path}")])
-    _write(data, path, oiio.UINT8, attrs, count=count)
+    return oiio.UINT8, attrs, encode
 
 
 def _half_input(frame) -> np.ndarray:
@@ -500,21 +525,49 @@ def frames_of(material: Material, settings: PreviewSettings, context: Optional[B
 
 
 def preview_to_file(material: Material, path: str, settings: PreviewSettings = PreviewSettings(),
-                    context: Optional[BakeContext] = None) -> np.ndarray:
+                    context: Optional[BakeContext] = None, *, keep_pixels: bool = True) -> Optional[np.ndarray]:
     """Render and write a preview (an animated GIF with ``settings.animate``);
-    returns the linear pixels (of the first frame).  An animation's frames
-    are written as they are rendered: its memory is a frame's (about 30
-    bytes a pixel), whatever the count."""
+    returns the linear pixels (of the first frame), or with ``keep_pixels``
+    False, None: then each band is encoded as it is rendered, so a still's
+    memory is a band's (it is written as scanlines) and an animation's one
+    frame of file pixels (3 bytes a pixel; a GIF frame is written whole),
+    whatever the size and the count.  Otherwise a frame is held in linear
+    float64 (24 bytes a pixel) besides."""
     kind = image_kind(path)       # a bad extension is a usage error before any work
     if settings.animate is not None and kind != "gif":
         raise MatcError([diag("E901", f"an animated preview is written as a .gif, not '{path}'")])
     a = settings.animate
-    frames = frames_of(material, settings, context)
-    first = next(frames)            # the checks (E700, E701, E703) fail here, before the file is opened
     fps = None if a is None else a.frames / (a.end - a.start)
-    write_frames(itertools.chain([first], frames), path, {"matc:material": material.name}, settings.display, fps,
-                 count=1 if a is None else a.frames)
-    return first
+    count = 1 if a is None else a.frames
+    meta = {"matc:material": material.name}
+    if keep_pixels:
+        frames = frames_of(material, settings, context)
+        first = next(frames)        # the checks (E700, E701, E703) fail here, before the file is opened
+        write_frames(itertools.chain([first], frames), path, meta, settings.display, fps, count=count)
+        return first
+    fmt, attrs, encode = file_encoding(path, meta, settings.display, fps, count)
+    if a is None:
+        rows = render_rows(material, settings, context)     # the checks fail here, before the file is opened
+        size, height = settings.shape
+        _write_rows((encode(px) for _, _, px in rows), path, _spec(size, height, fmt, attrs))
+        return None
+    context, times = context or BakeContext(), a.times()    # as frames_of times them
+    rows = render_rows(material, settings, context.replace(time=times[0]))
+    later = (render_rows(material, settings, context.replace(time=t)) for t in times[1:])
+    _write((_encoded_frame(r, encode, settings.shape) for r in itertools.chain([rows], later)), path, fmt, attrs,
+           count=count)
+    return None
+
+
+def _encoded_frame(rows: Iterator, encode, shape: tuple) -> np.ndarray:
+    """A frame of file pixels filled band by band from ``rows`` (render_rows')."""
+    frame = None
+    for y0, y1, px in rows:
+        band = encode(px)
+        if frame is None:
+            frame = np.empty((shape[1], shape[0], band.shape[-1]), dtype=band.dtype)
+        frame[y0:y1] = band
+    return frame
 
 
 # --------------------------------------------------------------------------- contact sheets
@@ -574,8 +627,9 @@ def render_sheet(materials: list, path: str, settings: PreviewSettings = Preview
     """A contact sheet of ``materials`` to ``path`` (.png): each one's preview
     at ``settings.shape``, labelled with its name below, in a grid.  Every
     tile is rendered before the file is opened (a material that fails writes
-    nothing) and drawn into its row as the rows are written: memory is one row
-    of tiles (3 bytes a pixel) and one preview, whatever the count."""
+    nothing) and drawn into its row, a band at a time, as the rows are
+    written: memory is one row of tiles (3 bytes a pixel) and one band,
+    whatever the count."""
     import OpenImageIO as oiio
     if image_kind(path) != "png":
         raise MatcError([diag("E901", f"a contact sheet is a .png, not '{path}'")])
@@ -604,7 +658,8 @@ def render_sheet(materials: list, path: str, settings: PreviewSettings = Preview
             strip = np.full((cell_h, layout["width"], 3), round(SHEET_BACKGROUND * 255), dtype=np.uint8)
             for i in row:
                 x = layout["origins"][i][0]
-                strip[:tile[1], x:x + tile[0]] = settings.display.apply(render(materials[i], settings, context))
+                for y0, y1, px in render_rows(materials[i], settings, context):   # a band at a time
+                    strip[y0:y1, x:x + tile[0]] = settings.display.apply(px)
             # the labels lie in the strip below the tiles: only it goes through the text renderer
             strip[tile[1]:] = draw_labels(strip[tile[1]:], [names[i] for i in row],
                                           {**layout, "origins": [(layout["origins"][i][0], -tile[1]) for i in row]},

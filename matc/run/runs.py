@@ -133,10 +133,14 @@ def bake_texture(source, out: Optional[str] = None, *, settings=None, material: 
 
 
 def render_preview(source, out: Optional[str] = None, *, settings=None, material: Optional[str] = None,
-                   context: Optional[ContextOptions] = None, input_format: Optional[str] = None) -> Previewed:
+                   context: Optional[ContextOptions] = None, input_format: Optional[str] = None,
+                   pixels: bool = True) -> Previewed:
     """``source``'s material on a lit, cut-away sphere over a checker
-    (matc.run.preview.PreviewSettings ``settings``): written to ``out`` (.png or
-    .exr) when given; the linear pixels in ``Previewed.pixels`` either way."""
+    (matc.run.preview.PreviewSettings ``settings``): written to ``out`` (.png,
+    .exr or .gif) when given; the linear pixels in ``Previewed.pixels``
+    either way, unless ``pixels`` is False and there is an ``out``: then none
+    are kept, and the file is encoded band by band as it is rendered (memory
+    a band's for a still, a frame of 8-bit pixels for an animation)."""
     from matc.run.preview import PreviewSettings, image_kind, preview_to_file, render
     settings = settings or PreviewSettings()
     options = context or ContextOptions()
@@ -156,7 +160,8 @@ def render_preview(source, out: Optional[str] = None, *, settings=None, material
         shipped = source_bitmaps(source, input_format, [mat])
         guard_run([out], [source], options, [*compiled.imports, *shipped_files(shipped)])
         ctx = make_context(scene, options, shipped)
-        got.pixels = preview_to_file(mat, out, settings, ctx) if out is not None else render(mat, settings, ctx)
+        got.pixels = preview_to_file(mat, out, settings, ctx, keep_pixels=pixels) if out is not None else \
+            render(mat, settings, ctx)
     except MatcError as e:
         got.diagnostics.extend(e.diagnostics)
     return got
