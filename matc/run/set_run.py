@@ -242,18 +242,20 @@ def single_layout(out: Optional[str], mat, label: str, follow_links: bool) -> Se
 
 
 def _check_outputs(layout: SetLayout, mats: list, settings, map_options, read: list) -> None:
-    """Every file of the run refused together, before any pixel: each map's
-    encoding, its directory, and what each package would refuse."""
+    """Every file of the run refused together, before any pixel: what each
+    package would refuse (first: a combination no install can make, such as
+    a MaterialX document of .ktx2 maps, before what this install lacks), each
+    map's encoding, its directory."""
     from matc.backends.packages import check_packages
     from matc.run.set_baker import check_paths
     if layout.paths is None:
         return
-    check_paths(layout.paths, {m: map_role(m) for m in sum(layout.maps_of.values(), [])}, settings)
-    _directories_exist(layout.paths.values())
     conventions = {"normal": {"matc:normal_convention": map_options.normal_convention}}
     for m in mats:
         if layout.packaged[m.name]:
             check_packages(layout.packaged[m.name], layout.files_of(m.name), conventions, read)
+    check_paths(layout.paths, {m: map_role(m) for m in sum(layout.maps_of.values(), [])}, settings)
+    _directories_exist(layout.paths.values())
 
 
 def _plans(mats: list, layout: SetLayout, settings, ctx, diags: list, single: bool = False) -> Optional[list]:
