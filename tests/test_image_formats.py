@@ -325,3 +325,47 @@ def test_a_set_of_textures_is_written_in_bands(tmp_path):
         spec, px, fmt, levels = read(tmp_path / f"{name}.tx")
         assert (fmt, spec.tile_width, levels, spec.nchannels) == ("tiff", 64, 5, 3 if name == "color" else 1)
     assert sorted(os.listdir(tmp_path)) == ["color.tx", "height.tx"]
+
+
+def _png_chunks(data: bytes) -> list:
+    """(type, payload) of each chunk of a PNG file."""
+    import struct
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    chunks, at = [], 8
+    while at < len(data):
+        (n,) = struct.unpack(">I", data[at:at + 4])
+        chunks.append((data[at + 4:at + 8], data[at + 8:at + 8 + n]))
+        at += 12 + n
+    return chunks
+
+
+def _row_filters(data: bytes) -> set:
+    """The filter type byte of every row of a PNG (2 is Up)."""
+    import struct
+    import zlib
+    chunks = _png_chunks(data)
+    width, height, depth, colour = struct.unpack(">IIBB", chunks[0][1][:10])
+    raw = zlib.decompress(b"".join(c for t, c in chunks if t == b"IDAT"))
+    stride = 1 + width * {0: 1, 2: 3, 4: 2, 6: 4}[colour] * depth // 8
+    assert len(raw) == stride * height
+    return {raw[y * stride] for y in range(height)}
+
+
+@pytest.mark.parametrize("label, bits", [("color", 8), ("displacement", 16)])
+def test_png_rows_are_filtered_up_and_the_file_records_no_hint(tmp_path, label, bits):
+    # the filter is an encoder's choice (matc.imageio.files.PNG_FILTER_UP): the pixels a TIFF of the same
+    # bake holds, nothing in the file that names it, the same bytes bake after bake
+    s = BakeSettings(width=48, height=40, label=label, bits=bits)
+    a, b, tif = tmp_path / "a.png", tmp_path / "b.png", tmp_path / "c.tif"
+    for out in (a, b, tif):
+        bake_to_file(marble(), s, str(out))
+    data = a.read_bytes()
+    assert data == b.read_bytes()
+    assert _row_filters(data) == {2}
+    assert b"filter" not in data
+    kinds = [t for t, _ in _png_chunks(data)]
+    assert set(kinds) <= {b"IHDR", b"sRGB", b"gAMA", b"cHRM", b"eXIf", b"oFFs", b"tEXt", b"zTXt", b"iTXt",
+                          b"IDAT", b"IEND"}, kinds
+    spec, px, _, _ = read(a)
+    assert not [x.name for x in spec.extra_attribs if x.name.startswith("png:")]
+    assert len(np.unique(px)) > 10 and np.array_equal(px, read(tif)[1])

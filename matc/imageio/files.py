@@ -57,6 +57,13 @@ REC709_CHROMATICITIES = (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)
 #: reads a PNG with neither chunk as sRGB, so a PNG data map says linear.
 SRGB, LINEAR, RAW = "srgb_rec709_scene", "lin_rec709_scene", "Raw"
 
+#: Every PNG row filtered by the row above (PNG's Up; OpenImageIO's png:filter hint, which the file does
+#: not record), not libpng's trial of all five filters per row: a third less encode CPU for smaller files
+#: on the stdlib's maps (albedo, normal, 16-bit height, ORM of five materials at 1024²: 1.37 CPU s, 7.0 MB,
+#: against 1.99 s, 7.4 MB; Sub was as quick but 7.5 MB).  A set encodes one PNG per map, so most of what
+#: it costs beyond its one evaluation is this.
+PNG_FILTER_UP = 32
+
 
 @dataclass(frozen=True)
 class Encoding:
@@ -180,6 +187,8 @@ def image_spec(encoding: Encoding, channels: tuple, width: int, height: int, met
         spec.attribute("oiio:UnassociatedAlpha", 1)
     if encoding.compression is not None:
         spec.attribute("compression", encoding.compression)
+    if encoding.kind == "png":
+        spec.attribute("png:filter", PNG_FILTER_UP)
     if encoding.kind == "exr":
         spec.attribute("chromaticities", oiio.TypeDesc("float[8]"), REC709_CHROMATICITIES)
     for k, v in meta.items():
