@@ -81,6 +81,32 @@ def test_derived_maps_match_hand_worked_values(colour, expected):
         assert np.allclose(got, want, atol=1e-6), (name, got[0, 0], want)
 
 
+#: colours whose lobe weights are finite but add up past float32's largest value (3.4e38) -> the maps worked
+#: as if they did not: the same shares as at a small scale (a dielectric's 1/9 nothing beside 1e38s)
+HUGE = [
+    ("rgb(3e38, 3e38, 3e38) * reflection(falloff: 0.3)", dict(metallic=1, roughness=0.3, base_color=(3e38,) * 3)),
+    ("rgb(3e38, 3e38, 3e38) * light() * 0.5 + rgb(3e38, 3e38, 3e38) * reflection(falloff: 0.3) * 0.5",
+     dict(metallic=0.5, roughness=0.3, transmission=0)),
+    ("rgb(3e38, 3e38, 3e38) * light() * 0.5 + rgb(3e38, 2e38, 3e38) * reflection(falloff: 0.3) * 0.5",
+     dict(metallic=(8 / 3) / (3 + 8 / 3))),
+    # two transparencies: |T| and the weighted sum of their indices overflow, the ior is their mean
+    ("transparency(ior: 1.4) * rgb(1.5e38, 1.5e38, 1.5e38) + transparency(ior: 2.5) * rgb(1.5e38, 1.5e38, 1.5e38)",
+     dict(transmission=1, opacity=0, metallic=0, ior=1.95)),
+]
+
+
+@pytest.mark.parametrize("colour, expected", HUGE, ids=[c for c, _ in HUGE])
+def test_weights_whose_sum_overflows_give_the_maps_of_their_shares(colour, expected):
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")          # no overflow of numpy's on the way
+        px = _baked(_material(colour), [*expected, *SCALARS]).pixels["m"]
+    for name in SCALARS:
+        assert np.isfinite(px[name]).all(), name
+    for name, want in expected.items():
+        assert np.allclose(px[name], want, rtol=1e-5, atol=1e-6), (name, px[name][0, 0], want)
+
+
 def test_packed_maps_hold_their_channels():
     px = _baked(_material("mix(rgb(0.8, 0.8, 0.8) * light(), reflection(falloff: 0.4) * 0.8, 0.25)"),
                 ["orm", "hdrp_mask", "urp_metallic", "metallic", "roughness"]).pixels["m"]

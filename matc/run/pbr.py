@@ -41,6 +41,7 @@ S = |A| + |M| + |T| (what a metallic-roughness base colour is made of):
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Optional
 
@@ -106,9 +107,22 @@ class LobePixels:
         """|x|: the mean of its channels' magnitudes (three planes added: a reduction along them is slower)."""
         key = ("mag", id(x))
         if key not in self.known:
-            third = self.dtype.type(1.0 / 3.0)
-            self.known[key] = (np.abs(x[..., 0]) + np.abs(x[..., 1]) + np.abs(x[..., 2])) * third
+            q, total = self._scaled_sum(np.abs(x[..., 0]), np.abs(x[..., 1]), np.abs(x[..., 2]))
+            mean = total * self.dtype.type(1.0 / 3.0)
+            self.known[key] = mean if q == 1 else mean / q      # at most the largest channel: finite
         return self.known[key]
+
+    def _scaled_sum(self, *planes) -> tuple:
+        """(q, the sum of ``planes`` times q): q is 1 or, where the sum overflows (weights near the
+        format's maximum: a colour of 1e38s), the power of two that keeps it finite; a power of two scales
+        exactly, so a share of sums scaled alike is what it is, not inf / inf = NaN.  (Overflow is raised,
+        not looked for: a check of every pixel would be one more pass over the band each time.)"""
+        try:
+            with np.errstate(over="raise"):
+                return 1, sum(planes[1:], planes[0])
+        except FloatingPointError:
+            q = self.dtype.type(_power_of_two_below(1.0 / len(planes)))
+            return q, sum((p * q for p in planes[1:]), planes[0] * q)
 
     def dielectric(self) -> np.ndarray:
         """D, one plane: the reflection's untinted part (its least channel) up to DIELECTRIC_F0."""
@@ -123,23 +137,35 @@ class LobePixels:
         return self._once("metal", lambda: self.r - self.dielectric()[..., None])
 
     def fraction(self, x) -> np.ndarray:
+        if "sum" not in self.known:     # S, times q where it overflows
+            self.known["sum"] = self._scaled_sum(self.mag(self.a), self.mag(self.metal()), self.mag(self.t))
+        q, s = self.known["sum"]
         with np.errstate(all="ignore"):
-            if "sum" not in self.known:
-                self.known["sum"] = self.mag(self.a) + self.mag(self.metal()) + self.mag(self.t)
-            s = self.known["sum"]
-            return np.clip(np.where(s > 0, self.mag(x) / s, 0), 0, 1).astype(self.dtype, copy=False)
+            share = (self.mag(x) if q == 1 else self.mag(x) * q) / s
+            return np.clip(np.where(s > 0, share, 0), 0, 1).astype(self.dtype, copy=False)
 
     def blend(self, index: int, lobes: tuple, default: float) -> np.ndarray:
         """The weighted mean of the groups' shape ``index`` over ``lobes`` (``default`` where none weighs)."""
-        total = np.zeros(self.a.shape[:-1], dtype=self.dtype)
-        weighted = np.zeros_like(total)
-        for w, shape in zip(self.groups, self.shapes):
-            if shape[0] in lobes:
-                m = self.mag(w)
-                total += m
-                weighted += m * self.dtype.type(shape[index])
+        pairs = [(self.mag(w), self.dtype.type(shape[index])) for w, shape in zip(self.groups, self.shapes)
+                 if shape[0] in lobes]
+        try:
+            with np.errstate(over="raise"):
+                total, weighted = self._weigh(pairs, 1)
+        except FloatingPointError:      # as _scaled_sum: both sums times the same power of two
+            most = max([1.0] + [float(abs(v)) for _, v in pairs])
+            total, weighted = self._weigh(pairs, self.dtype.type(_power_of_two_below(1.0 / (len(pairs) * most))))
         with np.errstate(all="ignore"):
             return np.where(total > 0, weighted / total, self.dtype.type(default)).astype(self.dtype, copy=False)
+
+    def _weigh(self, pairs: list, q) -> tuple:
+        """(sum of the weights m, sum of m v), each m times ``q``, of (m, v) ``pairs``."""
+        total = np.zeros(self.a.shape[:-1], dtype=self.dtype)
+        weighted = np.zeros_like(total)
+        for m, v in pairs:
+            m = m if q == 1 else m * q
+            total += m
+            weighted += m * v
+        return total, weighted
 
     def _once(self, name: str, make):
         if name not in self.known:
@@ -160,6 +186,11 @@ class LobePixels:
         return self._once("transmission", lambda: self.fraction(self.t))
 
 
+def _power_of_two_below(x: float) -> float:
+    """The largest power of two at most ``x`` (> 0)."""
+    return 2.0 ** math.floor(math.log2(x))
+
+
 def _stack(*planes) -> np.ndarray:
     return np.stack(planes, axis=-1)
 
@@ -171,8 +202,10 @@ def _tint(p: LobePixels) -> np.ndarray:
 
 
 def _base_color(p: LobePixels) -> np.ndarray:
-    return p._once("base_color", lambda: (p.a + p.metal() + p.t + (p.metallic() * p.dielectric())[..., None])
-                   .astype(p.dtype))
+    def make():
+        with np.errstate(over="ignore"):    # lobes whose sum is past the format's largest: it is inf
+            return (p.a + p.metal() + p.t + (p.metallic() * p.dielectric())[..., None]).astype(p.dtype)
+    return p._once("base_color", make)
 
 
 FORMULAS = {
