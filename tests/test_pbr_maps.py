@@ -150,6 +150,23 @@ def test_stdlib_maps_follow_the_documented_formulas(path):
         assert np.allclose(px["orm"][..., 1:], np.concatenate([px["roughness"], px["metallic"]], -1))
 
 
+#: The stdlib's metallic as matc-bake(1) states it: gold a metal; brushed steel's reflection 0.7 of its
+#: colour beside a lit 0.3 (what its source says, metal for the reflection's share); car paint's clear
+#: coat an untinted reflection 0.06 head-on over paint, a dielectric as glass and water are (the metallic
+#: |R| / (|A| + |R|) gave it 0.30: a clear coat is not a metal, and the issue asks near 0 for it).
+STDLIB_METALLIC = {"gold": (1, 1), "brushed_metal": (0.70, 0.76), "car_paint": (0, 0), "glass": (0, 0),
+                   "water": (0, 0), "marble": (0, 0), "tiles": (0, 0)}
+
+
+@pytest.mark.parametrize("name, bounds", STDLIB_METALLIC.items(), ids=list(STDLIB_METALLIC))
+def test_stdlib_metallic_is_what_the_manual_says(name, bounds):
+    res = matc.bake_set(str(ROOT / "matc" / "data" / "stdlib_materials" / f"{name}.mat"), None, maps=["metallic"],
+                        settings=BakeSettings(width=8, height=8, samples=1))
+    assert res.ok, res.diagnostics
+    m = res.pixels[name]["metallic"]
+    assert bounds[0] <= m.min() and m.max() <= bounds[1], (m.min(), m.max())
+
+
 @pytest.mark.parametrize("ext, bits", [(".png", None), (".png", 16), (".tif", None), (".exr", None)])
 def test_packed_maps_channel_order_read_back(tmp_path, ext, bits):
     """Each packed map's file read back with OpenImageIO: its channels in the
