@@ -352,8 +352,8 @@ def _row_filters(data: bytes) -> set:
 
 
 @pytest.mark.parametrize("label, bits", [("color", 8), ("displacement", 16)])
-def test_png_rows_are_filtered_up_and_the_file_records_no_hint(tmp_path, label, bits):
-    # the filter is an encoder's choice (matc.imageio.files.PNG_FILTER_UP): the pixels a TIFF of the same
+def test_png_rows_are_filtered_up_at_zlib_level_4_and_the_file_records_no_hint(tmp_path, label, bits):
+    # filter and level are the encoder's choice (matc.imageio.files.PNG_FILTER_UP, PNG_ZLIB_LEVEL): the pixels a TIFF of the same
     # bake holds, nothing in the file that names it, the same bytes bake after bake
     s = BakeSettings(width=48, height=40, label=label, bits=bits)
     a, b, tif = tmp_path / "a.png", tmp_path / "b.png", tmp_path / "c.tif"
@@ -362,6 +362,8 @@ def test_png_rows_are_filtered_up_and_the_file_records_no_hint(tmp_path, label, 
     data = a.read_bytes()
     assert data == b.read_bytes()
     assert _row_filters(data) == {2}
+    idat = next(c for t, c in _png_chunks(data) if t == b"IDAT")
+    assert idat[1] >> 6 == 1        # zlib's FLEVEL: levels 2 to 5 (PNG_ZLIB_LEVEL 4; libpng's 6 is 2)
     assert b"filter" not in data
     kinds = [t for t, _ in _png_chunks(data)]
     assert set(kinds) <= {b"IHDR", b"sRGB", b"gAMA", b"cHRM", b"eXIf", b"oFFs", b"tEXt", b"zTXt", b"iTXt",

@@ -57,12 +57,16 @@ REC709_CHROMATICITIES = (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)
 #: reads a PNG with neither chunk as sRGB, so a PNG data map says linear.
 SRGB, LINEAR, RAW = "srgb_rec709_scene", "lin_rec709_scene", "Raw"
 
-#: Every PNG row filtered by the row above (PNG's Up; OpenImageIO's png:filter hint, which the file does
-#: not record), not libpng's trial of all five filters per row: a third less encode CPU for smaller files
-#: on the stdlib's maps (albedo, normal, 16-bit height, ORM of five materials at 1024²: 1.37 CPU s, 7.0 MB,
-#: against 1.99 s, 7.4 MB; Sub was as quick but 7.5 MB).  A set encodes one PNG per map, so most of what
-#: it costs beyond its one evaluation is this.
+#: How a PNG is compressed (OpenImageIO's png:filter and png:compressionLevel hints, which the file does
+#: not record): every row filtered by the row above (PNG's Up), not libpng's trial of all five filters per
+#: row, then zlib's level 4, not 6.  On the stdlib's maps (albedo, normal, 16-bit height and ORM of marble,
+#: gold, brick, wood, terrain and car paint at 1024², CPU seconds to encode, best of two) libpng's choice at
+#: level 6 took 1.99 s for 7.38 MB; Up at 6 1.41 s, 6.98 MB (Sub 1.33 s, 7.54 MB); Up at 5 0.86 s, 7.16 MB;
+#: Up at 4 0.62 s, 7.36 MB; at 3 0.63 s, 7.84 MB; at 1 0.38 s, 8.53 MB.  Level 4 is the quickest that keeps
+#: the files the size they were.  A set encodes one PNG per map, so this is most of what it costs beyond
+#: its one evaluation.
 PNG_FILTER_UP = 32
+PNG_ZLIB_LEVEL = 4
 
 
 @dataclass(frozen=True)
@@ -189,6 +193,7 @@ def image_spec(encoding: Encoding, channels: tuple, width: int, height: int, met
         spec.attribute("compression", encoding.compression)
     if encoding.kind == "png":
         spec.attribute("png:filter", PNG_FILTER_UP)
+        spec.attribute("png:compressionLevel", PNG_ZLIB_LEVEL)
     if encoding.kind == "exr":
         spec.attribute("chromaticities", oiio.TypeDesc("float[8]"), REC709_CHROMATICITIES)
     for k, v in meta.items():
