@@ -217,31 +217,38 @@ def test_maps_share_their_subgraphs(monkeypatch):
     assert calls == {64: 1}                 # one band, one noise for three maps
     calls.clear()
     baked(NOISY, ["albedo", "color", "height", "normal"])
-    # one walk still: the normal differentiates the height's 64 samples and the 4 x 8 around them
-    assert calls == {64 + 32: 1}
+    # the band's one walk of every root at its 64 samples; the 4 x 8 samples around them, which the normal
+    # differentiates across, a walk of the displacement alone (matc.run.map_bands.ring_apart): no point twice
+    assert calls == {64: 1, 32: 1}
     calls.clear()
     baked(NOISY, ["normal"])                # a normal alone: the same points, no walk at the 9 x 9 corners
     assert calls == {64 + 32: 1}
 
 
-def test_a_normals_ring_of_samples_rides_in_its_bands_walk(monkeypatch):
-    """A band whose pixels fill a tile (BAND_POINTS) leaves room for the normal's ring of samples, so the
-    ring is never a walk of its own (which cost as much again per band: a walk's work is mostly per fragment)."""
+def test_a_normals_ring_of_samples_is_a_walk_of_the_displacement_alone(monkeypatch):
+    """Where other roots are baked, a band's pixels fill a tile (BAND_POINTS) and the normal's ring of
+    samples is walked for the displacement's fragments alone: the ring's points would otherwise take every
+    root's fragments (the albedo's ramp) and the band's rows would shrink to make room for them."""
     from matc.engines.bands import BAND_POINTS
-    from matc.ir.fragments import Noise
+    from matc.ir.fragments import Light, Noise, Ramp
     from matc.engines import evaluate as ev
-    walks = []
+    walked = []
     real = ev._Evaluator.fragment
 
     def counting(self, fid, frag, vals):
-        if isinstance(frag, Noise):
-            walks.append(len(self.points["u"]))
+        walked.append((len(self.points["u"]), type(frag)))
         return real(self, fid, frag, vals)
     monkeypatch.setattr(ev._Evaluator, "fragment", counting)
     monkeypatch.setenv("MATC_BAKE_THREADS", "1")
-    width = 128                             # BAND_POINTS // width rows would fill a tile without the ring
+    width = 128
     baked(NOISY, ["albedo", "normal"], n=width, samples=1)
-    assert walks and max(walks) <= BAND_POINTS and min(walks) > 4 * width, walks
+    sizes = {n for n, _ in walked}
+    rows = BAND_POINTS // width                     # every band but the last: its rows fill a tile
+    ring = 2 * width + 2 * rows
+    assert BAND_POINTS in sizes and ring in sizes and max(sizes) == BAND_POINTS, sizes
+    at_ring = {t for n, t in walked if n == ring}
+    assert Noise in at_ring and not at_ring & {Light, Ramp}, at_ring
+    assert Ramp in {t for n, t in walked if n == BAND_POINTS}
 
 
 def test_pattern_writes_every_material(tmp_path):

@@ -96,21 +96,32 @@ def normal_from_samples(h: np.ndarray, settings: BakeSettings, options: MapOptio
 
 def band_points(plan: SetPlan, settings: BakeSettings) -> int:
     """The points of a band's pixels: BAND_POINTS, or where a normal's ring of
-    samples goes with them, few enough rows that the ring fits in the same
-    tile of evaluate_tiled (a tile of the ring alone would be a second walk)."""
-    if plan.slope_root is None:
+    samples goes with them (:func:`ring_apart`), few enough rows that the
+    ring fits in the same tile of evaluate_tiled (a tile of the ring alone
+    would be a second walk)."""
+    if plan.slope_root is None or ring_apart(plan):
         return BAND_POINTS
     k, width = len(sample_offsets(settings.samples)), settings.width
     rows = max(1, (BAND_POINTS - 2 * k * width) // (k * k * width + 2 * k))
     return rows * width * settings.samples
 
 
+def ring_apart(plan: SetPlan) -> bool:
+    """Whether a normal's ring of samples is a walk of the displacement alone
+    rather than points of the band's walk of every root: where other roots
+    are baked (albedo, the physically based maps' weights) they would be
+    evaluated at the ring too, 2 sample rows a band that its own rows then
+    make room for (at 2048 wide, 5 rows a band instead of 8: 40% more
+    points for every fragment, and 60% more bands, each a walk's fixed cost).
+    The ring's walk is of the displacement's few fragments."""
+    return plan.slope_root is not None and any(r != plan.slope_root for r in plan.roots)
+
+
 def _walk(plan: SetPlan, settings: BakeSettings, rows: tuple, roots: list) -> tuple:
     """(each root's values at the band's samples, and where a normal is made,
     the slope root's heights framed by its ring) from one numpy walk of the
-    graph: the ring's points go with the band's, since a walk of its own costs
-    more (a walk's fixed cost, per fragment) than every root at these few more
-    points."""
+    graph, and where the ring goes apart (:func:`ring_apart`) a walk of the
+    slope root at the ring's points."""
     ctx = plan.context
     pts = plane_points(settings.width, settings.height, context=ctx, samples=settings.samples, rows=rows,
                        side=settings.side, dtype=settings.dtype)
@@ -118,6 +129,11 @@ def _walk(plan: SetPlan, settings: BakeSettings, rows: tuple, roots: list) -> tu
     if plan.slope_root is None:
         return evaluate_tiled(plan.material, roots, settings, ctx, pts), None
     halo = halo_points(settings, rows, ctx)
+    if ring_apart(plan) and roots != [plan.slope_root]:
+        vals = evaluate_tiled(plan.material, roots, settings, ctx, pts)
+        ring = height_of(evaluate_tiled(plan.material, [plan.slope_root], settings, ctx, halo)[0])
+        h = height_of(vals[roots.index(plan.slope_root)])
+        return vals, haloed_heights(sample_grid(h[:, None], settings, rows)[..., 0], ring)
     pts = surface_points(np.concatenate([pts["u"], halo["u"]]), np.concatenate([pts["v"], halo["v"]]),
                          context=ctx, side=settings.side, dtype=settings.dtype)
     vals = evaluate_tiled(plan.material, roots, settings, ctx, pts)
