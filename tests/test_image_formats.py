@@ -371,3 +371,26 @@ def test_png_rows_are_filtered_up_at_zlib_level_4_and_the_file_records_no_hint(t
     spec, px, _, _ = read(a)
     assert not [x.name for x in spec.extra_attribs if x.name.startswith("png:")]
     assert len(np.unique(px)) > 10 and np.array_equal(px, read(tif)[1])
+
+
+@pytest.mark.parametrize("srgb, channels", [(True, 3), (True, 4), (False, 1)])
+def test_bytes_by_table_are_the_float64_arithmetics(srgb, channels):
+    # float32 colour to 8 bits goes by table (matc.imageio.files._bytes_of_float32): the same bytes as
+    # _file_values's float64 arithmetic where a level begins (300 floats either side), at the buckets' edges,
+    # at random bit patterns (negative, NaN, inf, above 1) and at the special values
+    from matc.imageio.files import Encoding, _byte_tables, _file_values, to_file_values
+    _, _, cut = _byte_tables(srgb)
+    starts = cut[np.isfinite(cut)].view(np.uint32).astype(np.int64)
+    assert len(starts) >= 250                       # (a level may begin at a bucket's first value)
+    buckets = np.arange(0, 0x3F81) << 16
+    bits = np.concatenate([(starts[:, None] + np.arange(-300, 300)).ravel(),
+                           (buckets[:, None] + np.arange(-3, 3)).ravel() % (1 << 32),
+                           np.random.default_rng(5).integers(0, 1 << 32, 300_000),
+                           np.random.default_rng(6).integers(0, 0x3F810000, 300_000),
+                           [0, 1, 0x80000000, 0x7F800000, 0xFF800000, 0x7F800001, 0x7F80FFFF, 0x7FC00000,
+                            0xFFC00000, 0x3F800000, 0x3F7FFFFF, 0x7F7FFFFF]])
+    bits = np.resize(bits.astype(np.uint32), (len(bits) // channels + 1) * channels)
+    px = bits.view(np.float32).reshape(-1, 1, channels)
+    enc = Encoding("png", "color" if srgb else "data", "uint8", None)
+    got, want = to_file_values(px, enc), _file_values(px, enc)
+    assert got.dtype == want.dtype == np.uint8 and np.array_equal(got, want)

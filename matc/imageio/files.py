@@ -9,6 +9,7 @@ conversion) follows from the :class:`Encoding` it returns.
 """
 from __future__ import annotations
 
+import functools
 import json
 from dataclasses import dataclass
 from typing import Optional
@@ -151,9 +152,23 @@ def choose_encoding(kind: str, role: str, *, bits: Optional[int] = None, pixel_t
 
 def to_file_values(px: np.ndarray, encoding: Encoding) -> np.ndarray:
     """Linear pixels as the file stores them: integers clipped to [0, 1] (NaN
-    as 0), sRGB-encoded for colour; floats as they are."""
+    as 0), sRGB-encoded for colour; floats as they are.  float32 colour to
+    8 bits goes by table (:func:`_bytes_of_float32`), the same bytes: 0.04
+    CPU s a 2048² RGB map, not 0.31 (numpy's power); linear data is as
+    quick in float64 arithmetic (0.04 s) as by table (0.07 s)."""
     if not encoding.integer:
         return np.ascontiguousarray(px, dtype=np.float32)
+    if encoding.srgb and encoding.pixel_type == "uint8" and px.dtype == np.float32 and \
+            None not in (_byte_tables(True), _byte_tables(False)):
+        values = _bytes_of_float32(px, encoding.srgb)
+        if encoding.srgb and px.shape[-1] == 4:     # alpha linear, as below
+            values[..., 3] = _bytes_of_float32(px[..., 3], False)
+        return values
+    return _file_values(px, encoding)
+
+
+def _file_values(px: np.ndarray, encoding: Encoding) -> np.ndarray:
+    """to_file_values in float64 arithmetic, for any pixels: the definition the tables follow."""
     top = 255.0 if encoding.pixel_type == "uint8" else 65535.0
     with np.errstate(all="ignore"):
         if encoding.srgb:
@@ -163,6 +178,54 @@ def to_file_values(px: np.ndarray, encoding: Encoding) -> np.ndarray:
         else:
             v = np.clip(np.nan_to_num(px.astype(np.float64), nan=0.0), 0.0, 1.0)
         return np.floor(v * top + 0.5).astype(np.dtype(encoding.pixel_type))
+
+
+def _bytes_of_float32(px: np.ndarray, srgb: bool) -> np.ndarray:
+    """_file_values's 8-bit values of float32 pixels, from tables of the
+    float32 bit patterns' top 16 bits (a sign, an exponent, 7 bits of
+    mantissa): each such bucket holds at most one level's first value, so a
+    pixel's level is the bucket's below it or the next at and above it.  A
+    few passes over a band, and no power."""
+    low, high, cut = _byte_tables(srgb)
+    x = np.ascontiguousarray(px)
+    b = np.right_shift(x.view(np.uint32), 16)
+    return np.where(x >= cut.take(b), high.take(b), low.take(b))
+
+
+@functools.cache
+def _byte_tables(srgb: bool) -> Optional[tuple]:
+    """(low, high, cut) per bucket of 65536: the level of the bucket's first
+    value, the level at and above ``cut`` (inf where the bucket holds no
+    level's first value), from _file_values itself: each level's first float32
+    in [0, 1] found by bisection over the bit patterns, in which order
+    non-negative floats sort.  Negative values and NaN are 0, 1 and above
+    and inf 255; inf shares its bucket with NaNs, so its level is its cut's."""
+    enc = Encoding("png", "color" if srgb else "data", "uint8", None)
+
+    def level(bits):
+        x = np.asarray(bits, dtype=np.uint32).view(np.float32).astype(np.float64)
+        return _file_values(np.repeat(x[:, None], 3, axis=1), enc)[:, 0].astype(np.int64)
+    ks = np.arange(1, 256)
+    lo, hi = np.zeros(255, np.int64), np.full(255, 0x3F800000, np.int64)
+    while (lo < hi).any():
+        mid = (lo + hi) // 2
+        ok = level(mid) >= ks
+        lo, hi = np.where(ok, lo, mid + 1), np.where(ok, mid, hi)
+    first = np.append(hi, 1 << 40)                     # bits of each level's first value, 1 to 255; then none
+    start = np.arange(1 << 16, dtype=np.int64) << 16
+    unit = start < 0x3F800000
+    lev = np.searchsorted(hi, start[unit], side="right")
+    if not np.array_equal(lev, level(start[unit])) or (first[np.minimum(lev + 1, 255)] <= start[unit] + 0xFFFF).any():
+        return None         # two levels begin in one bucket, or the levels do not grow with the value
+    low = np.where(start < 0x7F800000, 255, 0).astype(np.uint8)
+    low[unit] = lev
+    high = low.copy()
+    high[unit] = np.minimum(lev + 1, 255)
+    cut = np.full(1 << 16, np.inf, dtype=np.float32)
+    inside = first[lev] <= start[unit] + 0xFFFF
+    cut[np.flatnonzero(unit)[inside]] = first[lev][inside].astype(np.uint32).view(np.float32)
+    low[0x7F80], high[0x7F80] = 0, 255                  # inf (its first value, at its cut of inf) and NaNs
+    return low, high, cut
 
 
 def metadata(material, settings, context, source_sha256: Optional[str], engine: str = "") -> dict:
