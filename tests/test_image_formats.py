@@ -325,3 +325,72 @@ def test_a_set_of_textures_is_written_in_bands(tmp_path):
         spec, px, fmt, levels = read(tmp_path / f"{name}.tx")
         assert (fmt, spec.tile_width, levels, spec.nchannels) == ("tiff", 64, 5, 3 if name == "color" else 1)
     assert sorted(os.listdir(tmp_path)) == ["color.tx", "height.tx"]
+
+
+def _png_chunks(data: bytes) -> list:
+    """(type, payload) of each chunk of a PNG file."""
+    import struct
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    chunks, at = [], 8
+    while at < len(data):
+        (n,) = struct.unpack(">I", data[at:at + 4])
+        chunks.append((data[at + 4:at + 8], data[at + 8:at + 8 + n]))
+        at += 12 + n
+    return chunks
+
+
+def _row_filters(data: bytes) -> set:
+    """The filter type byte of every row of a PNG (2 is Up)."""
+    import struct
+    import zlib
+    chunks = _png_chunks(data)
+    width, height, depth, colour = struct.unpack(">IIBB", chunks[0][1][:10])
+    raw = zlib.decompress(b"".join(c for t, c in chunks if t == b"IDAT"))
+    stride = 1 + width * {0: 1, 2: 3, 4: 2, 6: 4}[colour] * depth // 8
+    assert len(raw) == stride * height
+    return {raw[y * stride] for y in range(height)}
+
+
+@pytest.mark.parametrize("label, bits", [("color", 8), ("displacement", 16)])
+def test_png_rows_are_filtered_up_at_zlib_level_4_and_the_file_records_no_hint(tmp_path, label, bits):
+    # filter and level are the encoder's choice (matc.imageio.files.PNG_FILTER_UP, PNG_ZLIB_LEVEL): the pixels a TIFF of the same
+    # bake holds, nothing in the file that names it, the same bytes bake after bake
+    s = BakeSettings(width=48, height=40, label=label, bits=bits)
+    a, b, tif = tmp_path / "a.png", tmp_path / "b.png", tmp_path / "c.tif"
+    for out in (a, b, tif):
+        bake_to_file(marble(), s, str(out))
+    data = a.read_bytes()
+    assert data == b.read_bytes()
+    assert _row_filters(data) == {2}
+    idat = next(c for t, c in _png_chunks(data) if t == b"IDAT")
+    assert idat[1] >> 6 == 1        # zlib's FLEVEL: levels 2 to 5 (PNG_ZLIB_LEVEL 4; libpng's 6 is 2)
+    assert b"filter" not in data
+    kinds = [t for t, _ in _png_chunks(data)]
+    assert set(kinds) <= {b"IHDR", b"sRGB", b"gAMA", b"cHRM", b"eXIf", b"oFFs", b"tEXt", b"zTXt", b"iTXt",
+                          b"IDAT", b"IEND"}, kinds
+    spec, px, _, _ = read(a)
+    assert not [x.name for x in spec.extra_attribs if x.name.startswith("png:")]
+    assert len(np.unique(px)) > 10 and np.array_equal(px, read(tif)[1])
+
+
+@pytest.mark.parametrize("srgb, channels", [(True, 3), (True, 4), (False, 1)])
+def test_bytes_by_table_are_the_float64_arithmetics(srgb, channels):
+    # float32 colour to 8 bits goes by table (matc.imageio.files._bytes_of_float32): the same bytes as
+    # _file_values's float64 arithmetic where a level begins (300 floats either side), at the buckets' edges,
+    # at random bit patterns (negative, NaN, inf, above 1) and at the special values
+    from matc.imageio.files import Encoding, _byte_tables, _file_values, to_file_values
+    _, _, cut = _byte_tables(srgb)
+    starts = cut[np.isfinite(cut)].view(np.uint32).astype(np.int64)
+    assert len(starts) >= 250                       # (a level may begin at a bucket's first value)
+    buckets = np.arange(0, 0x3F81) << 16
+    bits = np.concatenate([(starts[:, None] + np.arange(-300, 300)).ravel(),
+                           (buckets[:, None] + np.arange(-3, 3)).ravel() % (1 << 32),
+                           np.random.default_rng(5).integers(0, 1 << 32, 300_000),
+                           np.random.default_rng(6).integers(0, 0x3F810000, 300_000),
+                           [0, 1, 0x80000000, 0x7F800000, 0xFF800000, 0x7F800001, 0x7F80FFFF, 0x7FC00000,
+                            0xFFC00000, 0x3F800000, 0x3F7FFFFF, 0x7F7FFFFF]])
+    bits = np.resize(bits.astype(np.uint32), (len(bits) // channels + 1) * channels)
+    px = bits.view(np.float32).reshape(-1, 1, channels)
+    enc = Encoding("png", "color" if srgb else "data", "uint8", None)
+    got, want = to_file_values(px, enc), _file_values(px, enc)
+    assert got.dtype == want.dtype == np.uint8 and np.array_equal(got, want)
