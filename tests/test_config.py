@@ -2,6 +2,7 @@
 its own, and the flags that beat it (man/matc-lint.1, CONFIGURATION)."""
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 
@@ -376,3 +377,27 @@ def test_a_configuration_saved_with_a_byte_order_mark_is_read(tmp_path, name, ta
     (tmp_path / name).write_bytes(b"\xef\xbb\xbf" + table.replace('"W402"', "W402").encode())
     r = cli("lint", f)          # columns of line 1 count from after the mark
     assert r.returncode == 2 and f"{tmp_path / name}:{table.count(chr(10))}:11: error" in r.stdout, r.stdout
+
+
+@pytest.mark.parametrize("kind", ["device", "fifo"])
+def test_a_config_that_is_no_regular_file_is_refused_not_read(tmp_path, kind):
+    """--config goes through the one bounded reader: /dev/zero used to be read
+    until memory ran out, and a FIFO waited on for ever."""
+    if kind == "fifo":
+        cfg = tmp_path / "matc.toml"
+        os.mkfifo(cfg)
+    else:
+        cfg = Path("/dev/zero")
+    f = write(tmp_path / "a.mat", WARNED)
+    r = cli("lint", "--config", cfg, f)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "[E902]" in r.stdout + r.stderr and "not a regular file" in r.stdout + r.stderr, r.stdout + r.stderr
+
+
+def test_a_config_over_the_text_limit_is_e902(tmp_path):
+    from matc.limits import MAX_TEXT_BYTES
+    cfg = write(tmp_path / "matc.toml", 'select = ["W"]\n')
+    os.truncate(cfg, MAX_TEXT_BYTES + 1)        # sparse: no 16 MiB written
+    with pytest.raises(MatcError) as e:
+        load_config(str(cfg))
+    assert e.value.diagnostics[0].code == "E902" and "larger than" in e.value.diagnostics[0].message

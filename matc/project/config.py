@@ -25,7 +25,8 @@ from typing import Optional
 from matc.diagnostics import CODES, MatcError, Severity, diag
 from matc.frontend.approximate import DEFAULT_APPROX_ERROR, parse_approx_error
 from matc.ir.fragments import Span
-from matc.system.inputs import without_bom
+from matc.limits import MAX_TEXT_BYTES
+from matc.system.inputs import ReadError, read_file, without_bom
 from matc.project.toml_places import line_col as _line_col, place as _place, toml_reader as _toml
 
 CONFIG_NAMES = ("matc.toml", "pyproject.toml")
@@ -216,9 +217,8 @@ def _config_in(d: str) -> Optional[str]:
         if name == "matc.toml":
             return p
         try:
-            with open(p, "rb") as f:
-                data = without_bom(f.read())
-        except OSError:
+            data = without_bom(read_file(p, MAX_TEXT_BYTES))
+        except ReadError:
             continue
         if _table(_parse(p, data), p) is not None:
             return p
@@ -269,11 +269,12 @@ def load_config(path: str) -> Settings:
 
 def _read_table(path: str) -> tuple[dict, str, tuple]:
     """(matc's table of the file, the file's text, the key path of that table)."""
+    # The one bounded reader every input goes through: a --config of /dev/zero or a FIFO is refused, not read
+    # until memory runs out or waited on for ever.
     try:
-        with open(path, "rb") as f:
-            data = without_bom(f.read())     # Windows editors save one
-    except OSError as e:
-        raise MatcError([diag("E902", f"cannot read configuration {path}: {e.strerror or e}")]) from None
+        data = without_bom(read_file(path, MAX_TEXT_BYTES))     # Windows editors save one
+    except ReadError as e:
+        raise MatcError([diag("E902", f"configuration: {e}")]) from None
     table = _table(_parse(path, data), path)
     text = data.decode("utf-8")
     prefix = ("tool", "matc") if os.path.basename(path) == "pyproject.toml" else ()
