@@ -93,6 +93,11 @@ def test_a_set_takes_its_packages_by_kind(tmp_path):
     assert got["albedo"].path == str(tmp_path / "m_albedo.png") and got["albedo"].constant == (1.0, 0.0, 0.0)
     bad = matc.bake_set(matc.Source(src, "m.mat"), str(tmp_path / "m_{map}.png"), packages={"usd": "m.usd"})
     assert [d.code for d in bad.diagnostics] == ["E901"] and "usd" in bad.diagnostics[0].message
+    # the command line's spelling, pairs of its options, is not the library's: refused, nothing written
+    words = matc.bake_set(matc.Source(src, "m.mat"), str(tmp_path / "w_{map}.png"),
+                          packages=[("--gltf", str(tmp_path / "w.gltf"))])
+    assert [d.code for d in words.diagnostics] == ["E901"] and '{"gltf": path' in words.diagnostics[0].message
+    assert not list(tmp_path.glob("w*"))
 
 
 # --------------------------------------------------------------------------- exit classes and the rule

@@ -17,7 +17,7 @@ import os
 import re
 import string
 from dataclasses import dataclass, field
-from typing import Callable, Optional, Sequence
+from typing import Callable, Mapping, Optional, Sequence
 
 from matc.diagnostics import MatcError, Outcome, diag
 from matc.display import display
@@ -187,14 +187,18 @@ class SetLayout:
 
 
 def package_options(packages) -> tuple:
-    """``packages`` as (option, path) pairs: a mapping {"gltf": path, "mtlx":
-    path} (the library's spelling) or pairs of the command line's options."""
-    if isinstance(packages, dict):
-        bad = [k for k in packages if k not in ("gltf", "mtlx")]
-        if bad:
-            raise MatcError([diag("E901", f"unknown package kind '{display(str(bad[0]))}': gltf or mtlx")])
-        return tuple((f"--{kind}", path) for kind, path in packages.items() if path is not None)
-    return tuple(packages)
+    """``packages``, the library's mapping {"gltf": path, "mtlx": path}, as
+    the run's (option, path) pairs.  Pairs of the command line's options
+    ([("--gltf", path)]) are refused: that spelling is the command's, not the
+    library's (issue 21)."""
+    if not packages:
+        return ()
+    if not isinstance(packages, Mapping):
+        raise MatcError([diag("E901", 'packages is a mapping of kind to file: {"gltf": path, "mtlx": path}')])
+    bad = [k for k in packages if k not in ("gltf", "mtlx")]
+    if bad:
+        raise MatcError([diag("E901", f"unknown package kind '{display(str(bad[0]))}': gltf or mtlx")])
+    return tuple((f"--{kind}", path) for kind, path in packages.items() if path is not None)
 
 
 def _check_request(maps: list, packages: tuple, map_options, settings, chosen=None) -> None:
@@ -387,7 +391,7 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
              materials: Optional[Sequence[str]] = None, settings=None, map_options=None,
              context: Optional[ContextOptions] = None, normal: Optional[str] = None,
              view: Optional[str] = None, input_format: Optional[str] = None,
-             progress: Optional[Callable[[str, int, int], None]] = None, packages=(),
+             progress: Optional[Callable[[str, int, int], None]] = None, packages: Optional[Mapping] = None,
              preset: Optional[str] = None) -> BakedSet:
     """Bake the texture set ``maps`` (matc-bake(1), MAPS) of ``source``'s
     ``materials`` (None: every material) to the files ``pattern`` names
