@@ -667,3 +667,26 @@ def test_derived_maps_are_set_targets_and_glossy_packages_hold_them(tmp_path):
     assert sorted(p.name for p in (lib / "out").glob("*.png")) == ["gloss_metallic.png", "gloss_orm.png"]
     assert sorted(p.name for p in (lib / "pkg").iterdir()) == [
         "gloss.gltf", "gloss_base_color.png", "gloss_orm.png", "gloss_specular.png"]
+
+
+def test_a_set_target_records_the_bitmaps_its_material_ships(tmp_path):
+    """A texture set's shipped bitmaps are inputs of its files as a single
+    bake's are (the run layer's BakedSet says which; the build does not read
+    the source a second time to find them)."""
+    import numpy as np
+    import OpenImageIO as oiio
+    lib = tmp_path / "lib"
+    (lib / "materials" / "bitmaps").mkdir(parents=True)
+    oiio.ImageBuf(np.full((2, 2, 3), 0.5, dtype=np.float32)).write(str(lib / "materials" / "bitmaps" / "4.exr"))
+    (lib / "materials" / "t.mat").write_text('material t { output color(texture(4, geometry("map_u", "map_v"))) }\n')
+    (lib / "matc.toml").write_text('[build]\nout = "out/{material}_{map}.{ext}"\n\n[[build.target]]\n'
+                                   'sources = ["materials/t.mat"]\nset = true\nmaps = ["color", "albedo"]\n'
+                                   'sizes = ["4"]\nsamples = 1\n')
+    res = build(str(lib / "matc.toml"), jobs=1)
+    assert res.exit_status() == 0, [m.report for m in res.made]
+    rec = json.loads((lib / "out" / ".matc-build.json").read_text())
+    assert {tuple(sorted(e["inputs"])) for e in rec["outputs"].values()} == {
+        ("materials/bitmaps/4.exr", "materials/t.mat")}
+    oiio.ImageBuf(np.full((2, 2, 3), 0.25, dtype=np.float32)).write(str(lib / "materials" / "bitmaps" / "4.exr"))
+    plan = build(str(lib / "matc.toml"), dry_run=True)
+    assert {why for _, why in plan.planned} == {"materials/bitmaps/4.exr changed"}

@@ -92,20 +92,8 @@ def run_bake(target: Target, root: str, *, place: Optional[Callable[[str], str]]
                        materials=[target.material] if target.material else None, settings=settings,
                        map_options=map_options, context=context, packages=packages, preset=o.get("preset"))
     status = res.exit_status()
-    return Ran(status, res.diagnostics, res.imports, _set_bitmaps(res, source, target) if status == 0 else (),
+    return Ran(status, res.diagnostics, res.imports, res.shipped_bitmaps if status == 0 else (),
                sources=res.sources)
-
-
-def _set_bitmaps(res, source: str, target: Target) -> tuple:
-    """The bitmaps/ files beside ``source`` that a set's bake read (the run
-    layer's BakedSet does not say, as its Baked does)."""
-    shipped = getattr(res, "shipped_bitmaps", None)
-    if shipped is not None:
-        return tuple(shipped)
-    from matc.run.runs import source_bitmaps
-    from matc.readers.dispatch import read_input
-    mats = [m for m in read_input(source).materials if target.material in (None, m.name)]
-    return tuple(sorted(p for p in source_bitmaps(source, None, mats).values() if isinstance(p, str)))
 
 
 def set_maps(wanted, kinds, material, side: str, preset: Optional[str] = None) -> tuple:
