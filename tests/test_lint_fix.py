@@ -2,10 +2,7 @@
 as the command line and the language server's code actions apply them."""
 from __future__ import annotations
 
-import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -103,8 +100,7 @@ def test_a_diff_holding_a_control_character_is_named_not_printed(tmp_path, extra
     f = tmp_path / "m.mat"
     f.write_bytes(('material m {\n    uv = geometry("map_vv", "map_v", "")\n' + extra
                    + "    output color(front: uv)\n}\n").encode())
-    r = subprocess.run([sys.executable, "-m", "matc", "lint", "--diff", str(f)], capture_output=True,
-                       env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=120)
+    r = cli_support.matc("lint", "--diff", f)         # bytes: what reaches the terminal
     assert r.returncode == 1
     assert not re.search(rb"[\x00-\x08\x0b-\x1f\x7f]", r.stdout), r.stdout
     assert (b'+    uv = geometry("map_v", "map_v", "")' in r.stdout) == shown
@@ -114,8 +110,7 @@ def test_a_diff_holding_a_control_character_is_named_not_printed(tmp_path, extra
 def test_a_crlf_file_diffs_with_its_line_ends(tmp_path):
     f = tmp_path / "m.mat"
     f.write_bytes(b'material m {\r\n    uv = geometry("map_vv", "map_v", "")\r\n    output color(front: uv)\r\n}\r\n')
-    r = subprocess.run([sys.executable, "-m", "matc", "lint", "--diff", str(f)], capture_output=True,
-                       env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=120)
+    r = cli_support.matc("lint", "--diff", f)         # bytes: what reaches the terminal
     assert r.returncode == 1 and b'+    uv = geometry("map_v", "map_v", "")\r\n' in r.stdout
 
 
