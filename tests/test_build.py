@@ -18,6 +18,9 @@ from matc.build.plan import build
 
 STD = ROOT / "matc" / "data" / "stdlib_materials"
 
+# Builds run in this process (jobs=1, -j 1) where what is made is the point, not the worker pool: a
+# pool of two starts two interpreters that import matc and numpy for every build.  The pool's own path is
+# test_first_build_makes_every_target_and_records_what_it_read's and the signal tests' (-j 2).
 MANIFEST = """\
 [build]
 out = "out/{stem}/{material}_{map}_{size}.{ext}"
@@ -75,9 +78,9 @@ def test_a_built_file_is_what_matc_bake_writes(tmp_path):
 @pytest.mark.slow
 def test_nothing_changed_remakes_nothing(tmp_path):
     lib = _library(tmp_path)
-    build(str(lib / "matc.toml"), jobs=2)
+    build(str(lib / "matc.toml"), jobs=1)
     before = _outputs(lib)
-    res = build(str(lib / "matc.toml"), jobs=2)
+    res = build(str(lib / "matc.toml"), jobs=1)
     assert res.made == [] and len(res.fresh) == 8 and res.exit_status() == 0
     assert _outputs(lib) == before
 
@@ -85,22 +88,22 @@ def test_nothing_changed_remakes_nothing(tmp_path):
 @pytest.mark.slow
 def test_editing_an_imported_file_remakes_exactly_its_dependents(tmp_path):
     lib = _library(tmp_path)
-    build(str(lib / "matc.toml"), jobs=2)
+    build(str(lib / "matc.toml"), jobs=1)
     (lib / "materials" / "shared.mat").write_text("fn tint(x) = x * rgb(0.2, 0.6, 0.4)\n")
     plan = build(str(lib / "matc.toml"), dry_run=True)
     assert sorted(t.out for t, _ in plan.planned) == sorted(
         f"out/uses/uses_color_{s}.{e}" for s in ("16x16", "8x4") for e in ("exr", "png"))
     assert {why for _, why in plan.planned} == {"materials/shared.mat changed"}
-    res = build(str(lib / "matc.toml"), jobs=2)
+    res = build(str(lib / "matc.toml"), jobs=1)
     assert len(_made(res)) == 4 and all("/uses/" in m for m in _made(res))
 
 
 @pytest.mark.slow
 def test_deleting_an_imported_file_remakes_and_fails_its_dependents_only(tmp_path):
     lib = _library(tmp_path)
-    build(str(lib / "matc.toml"), jobs=2)
+    build(str(lib / "matc.toml"), jobs=1)
     (lib / "materials" / "shared.mat").unlink()
-    res = build(str(lib / "matc.toml"), jobs=2)
+    res = build(str(lib / "matc.toml"), jobs=1)
     assert res.exit_status() == 1
     assert sorted(m.out for m in res.failed) == sorted(
         f"out/uses/uses_color_{s}.{e}" for s in ("16x16", "8x4") for e in ("exr", "png"))
@@ -138,20 +141,20 @@ def test_how_an_import_resolves_is_part_of_what_is_up_to_date(tmp_path, monkeypa
 @pytest.mark.slow
 def test_settings_and_force_remake(tmp_path):
     lib = _library(tmp_path)
-    build(str(lib / "matc.toml"), jobs=2)
+    build(str(lib / "matc.toml"), jobs=1)
     (lib / "matc.toml").write_text(MANIFEST + "samples = 4\n")
     plan = build(str(lib / "matc.toml"), dry_run=True)
     assert len(plan.planned) == 8 and {w for _, w in plan.planned} == {"its settings or matc's version changed"}
-    build(str(lib / "matc.toml"), jobs=2)
-    assert len(build(str(lib / "matc.toml"), force=True, jobs=2).made) == 8
+    build(str(lib / "matc.toml"), jobs=1)
+    assert len(build(str(lib / "matc.toml"), force=True, jobs=1).made) == 8
 
 
 @pytest.mark.slow
 def test_a_deleted_output_is_remade(tmp_path):
     lib = _library(tmp_path)
-    build(str(lib / "matc.toml"), jobs=2)
+    build(str(lib / "matc.toml"), jobs=1)
     (lib / "out/alone/alone_color_8x4.png").unlink()
-    res = build(str(lib / "matc.toml"), jobs=2)
+    res = build(str(lib / "matc.toml"), jobs=1)
     assert _made(res) == ["out/alone/alone_color_8x4.png"]
 
 
@@ -159,7 +162,7 @@ def test_a_deleted_output_is_remade(tmp_path):
 def test_a_failing_target_does_not_stop_the_others(tmp_path):
     lib = _library(tmp_path)
     (lib / "materials" / "broken.mat").write_text("material broken {\n    output color(front: nowhere)\n}\n")
-    r = matc("build", cwd=lib)
+    r = matc("build", "-j", "1", cwd=lib)
     assert r.returncode == 1
     err = r.stderr.decode()
     assert "E104" in err and "8 made" in err and "failed" in err
@@ -246,7 +249,7 @@ def test_outputs_and_the_record_stay_inside_the_project(tmp_path, fields):
     assert (outside / "victim.txt").read_text() == "precious\n"
     assert not (lib / "o").exists()
     # named on the command line, the folder may take them
-    r = matc("build", "--allow-output-dir", str(outside), cwd=lib)
+    r = matc("build", "-j", "1", "--allow-output-dir", str(outside), cwd=lib)
     assert r.returncode == 0, r.stderr
     assert "x_alone.png" in {p.name for p in outside.iterdir()} or (lib / "o" / "alone.png").is_file()
 
@@ -281,7 +284,7 @@ def test_pyproject_tool_matc_build(tmp_path):
         "[[build.target]]", "[[tool.matc.build.target]]")
     (lib / "matc.toml").unlink()
     (lib / "pyproject.toml").write_text("[project]\nname = 'x'\n" + text)
-    r = matc("build", "pyproject.toml", "-q", cwd=lib)
+    r = matc("build", "-j", "1", "pyproject.toml", "-q", cwd=lib)
     assert r.returncode == 0, r.stderr
     assert len(_outputs(lib)) == 9
 
@@ -342,7 +345,7 @@ def test_a_signal_leaves_no_partial_file_a_consistent_record_and_no_process(tmp_
     if signame != "SIGINT":
         return                  # (the rest holds alike, and takes the longest)
     # the next build makes exactly what is missing or unrecorded
-    res = build(str(lib / "matc.toml"), jobs=2)
+    res = build(str(lib / "matc.toml"), jobs=1)
     assert res.exit_status() == 0 and len(res.made) + len(res.fresh) == 6
     assert all(file_hash(str(lib / f)) != "missing" for f in rec["outputs"])
 
