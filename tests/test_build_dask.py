@@ -2,6 +2,7 @@
 started here on 127.0.0.1 (matc-build(1), "Distributed")."""
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import shutil
@@ -14,7 +15,10 @@ import pytest
 
 from cli_support import ROOT
 
-distributed = pytest.importorskip("distributed", reason="matc[dask] is not installed")
+# Found, not imported: distributed takes about a second to import, which every pytest-xdist worker would pay
+# at collection, also in the -m "not slow" tier that runs none of the cluster tests.
+if importlib.util.find_spec("distributed") is None:
+    pytest.skip("matc[dask] is not installed", allow_module_level=True)
 
 from matc.build.plan import build  # noqa: E402
 
@@ -62,6 +66,7 @@ class Cluster:
                                     "127.0.0.1:0", "--no-nanny", "--preload", str(PRELOAD))
                         for _ in range(workers)]
         if workers:
+            import distributed
             with distributed.Client(self.address, timeout=30) as c:
                 c.wait_for_workers(workers, timeout=60)
 
@@ -93,7 +98,7 @@ def test_a_distributed_build_is_byte_identical_to_a_local_one(tmp_path, cluster)
     remote = _library(tmp_path / "remote", names)
     shutil.copy(ROOT / "matc" / "data" / "stdlib_materials" / "common.mat", local / "materials" / "common.mat")
     shutil.copy(ROOT / "matc" / "data" / "stdlib_materials" / "common.mat", remote / "materials" / "common.mat")
-    assert build(str(local / "matc.toml"), jobs=2).exit_status() == 0
+    assert build(str(local / "matc.toml"), jobs=1).exit_status() == 0
     res = build(str(remote / "matc.toml"), scheduler=cluster.address)
     assert res.exit_status() == 0, [m.report for m in res.made]
     assert len(res.made) == 8
@@ -107,7 +112,7 @@ def test_killing_a_worker_mid_build_loses_nothing(tmp_path, cluster):
     ref = _library(tmp_path / "ref", names)
     for d in (lib, ref):
         shutil.copy(ROOT / "matc" / "data" / "stdlib_materials" / "common.mat", d / "materials" / "common.mat")
-    assert build(str(ref / "matc.toml"), jobs=2).exit_status() == 0
+    assert build(str(ref / "matc.toml"), jobs=1).exit_status() == 0
     killed = []
 
     def on_made(made):
