@@ -13,7 +13,6 @@ from cli_support import matc
 import robust_support as rs
 
 from matc.run import benchmark as bm
-from matc.compiler import compile_paths
 from matc.ir.context import BakeContext
 from matc.diagnostics import MatcError
 
@@ -23,14 +22,6 @@ STDLIB = ROOT / "matc" / "data" / "stdlib_materials"
 WAVY = 'material wavy { output color(front: noise(perlin, geometry("map_u", "map_v", "") * 9)) }'
 ALT = ('material alt { output color(front: alternative(noise(perlin, geometry("map_u", "map_v", "") * 5), '
        '#808080)) }')
-
-
-def material(src, tmp_path):
-    p = tmp_path / "m.mat"
-    p.write_text(src, encoding="utf-8")
-    res = compile_paths([str(p)])
-    assert res.program is not None, res.diagnostics
-    return res.program.materials[0]
 
 
 def run_cli(*args, cwd=None):
@@ -67,8 +58,8 @@ def test_json_numbers_are_finite_or_named():
 # --------------------------------------------------------------------------- the grid
 
 
-def test_grid_rows_and_reference(tmp_path):
-    m = material(WAVY, tmp_path)
+def test_grid_rows_and_reference(compiled, tmp_path):
+    m = compiled(WAVY, tmp_path)
     b = bm.run_bench(m, sizes=[16, 24], samples=[1, 4], memory="inline")
     assert b.alternatives == ("a",)
     assert len(b.rows) == 2 * (2 * 2 + 1)
@@ -87,8 +78,8 @@ def test_grid_rows_and_reference(tmp_path):
     assert abs(by[(24, "float32", 4)].psnr_db - by[(24, "float64", 4)].psnr_db) < 1.0
 
 
-def test_alternatives_are_benchmarked_against_path_a(tmp_path):
-    m = material(ALT, tmp_path)
+def test_alternatives_are_benchmarked_against_path_a(compiled, tmp_path):
+    m = compiled(ALT, tmp_path)
     assert bm.uses_alternative(m, "color", "front", BakeContext())
     b = bm.run_bench(m, sizes=[16], samples=[1], precisions=["float64"], memory="off")
     assert b.alternatives == ("a", "b")
@@ -100,22 +91,22 @@ def test_alternatives_are_benchmarked_against_path_a(tmp_path):
     assert rows[("b", 1)].psnr_db < rows[("a", 1)].psnr_db
 
 
-def test_constant_material_is_exact_everywhere(tmp_path):
-    m = material("material g { output color(front: rgb(0.5, 0.25, 0.125)) }", tmp_path)
+def test_constant_material_is_exact_everywhere(compiled, tmp_path):
+    m = compiled("material g { output color(front: rgb(0.5, 0.25, 0.125)) }", tmp_path)
     b = bm.run_bench(m, sizes=[8], samples=[1, 4], memory="off")
     assert all(r.max_abs_error == 0.0 and r.psnr_db == math.inf for r in b.rows)
 
 
-def test_bad_settings_are_diagnostics(tmp_path):
-    m = material(WAVY, tmp_path)
+def test_bad_settings_are_diagnostics(compiled, tmp_path):
+    m = compiled(WAVY, tmp_path)
     for kw in ({"samples": [3]}, {"sizes": [0]}, {"precisions": ["float16"]}, {"memory": "rss"}):
         with pytest.raises(MatcError) as e:
             bm.run_bench(m, **{"sizes": [8], "samples": [1], **kw})
         assert e.value.diagnostics[0].code == "E901"
 
 
-def test_table_has_a_line_per_row(tmp_path):
-    m = material(WAVY, tmp_path)
+def test_table_has_a_line_per_row(compiled, tmp_path):
+    m = compiled(WAVY, tmp_path)
     b = bm.run_bench(m, sizes=[8], samples=[1], memory="off")
     text = bm.format_table(b, "m.mat")
     lines = text.splitlines()

@@ -18,14 +18,6 @@ STDLIB = ROOT / "matc" / "data" / "stdlib_materials"
 FLAT = BakeContext(lights=(), environment=Environment("uniform", color=(1.0, 1.0, 1.0)))
 
 
-def material(src: str, tmp_path, name="m.mat"):
-    p = tmp_path / name
-    p.write_text(src, encoding="utf-8")
-    res = compile_paths([str(p)])
-    assert res.program is not None, res.diagnostics
-    return res.program.materials[0]
-
-
 def read_png(path):
     import OpenImageIO as oiio
     buf = oiio.ImageBuf(str(path))
@@ -100,8 +92,8 @@ def test_refraction_bends_and_falloff_blurs_towards_the_mean():
 # --------------------------------------------------------------------------- rendering
 
 
-def test_two_sided_material_shows_front_and_back(tmp_path):
-    m = material("material two { output color(front: #ff0000, back: #0000ff) }", tmp_path)
+def test_two_sided_material_shows_front_and_back(compiled, tmp_path):
+    m = compiled("material two { output color(front: #ff0000, back: #0000ff) }", tmp_path)
     size = 64
     img = pv.render(m, pv.PreviewSettings(size=size, samples=1), FLAT)
     assert img.shape == (size, size, 3)
@@ -114,8 +106,8 @@ def test_two_sided_material_shows_front_and_back(tmp_path):
     assert whole[world_to_pixel(0.4, 0.4, size)].tolist() == [1.0, 0.0, 0.0]
 
 
-def test_single_sided_material_is_drawn_whole_and_cut_shows_the_backdrop(tmp_path):
-    m = material("material one { output color(front: #00ff00) }", tmp_path)
+def test_single_sided_material_is_drawn_whole_and_cut_shows_the_backdrop(compiled, tmp_path):
+    m = compiled("material one { output color(front: #00ff00) }", tmp_path)
     size = 64
     r, c = world_to_pixel(0.4, 0.4, size)
     img = pv.render(m, pv.PreviewSettings(size=size, samples=1), FLAT)
@@ -124,16 +116,16 @@ def test_single_sided_material_is_drawn_whole_and_cut_shows_the_backdrop(tmp_pat
     assert cut[r, c].tolist() in ([*pv.CHECKER_LIGHT], [*pv.CHECKER_DARK])
 
 
-def test_backdrop_is_a_checker_of_two_colours(tmp_path):
-    m = material("material one { output color(front: #00ff00) }", tmp_path)
+def test_backdrop_is_a_checker_of_two_colours(compiled, tmp_path):
+    m = compiled("material one { output color(front: #00ff00) }", tmp_path)
     img = pv.render(m, pv.PreviewSettings(size=64, samples=1), FLAT)
     corner = img[:4].reshape(-1, 3)          # above the sphere
     colours = {tuple(c) for c in corner.tolist()}
     assert colours == {pv.CHECKER_LIGHT, pv.CHECKER_DARK}
 
 
-def test_checker_shows_through_a_transparent_material(tmp_path):
-    m = material("material clear { output color(front: transparency(ior: 1.0)) }", tmp_path)
+def test_checker_shows_through_a_transparent_material(compiled, tmp_path):
+    m = compiled("material clear { output color(front: transparency(ior: 1.0)) }", tmp_path)
     size = 96
     img = pv.render(m, pv.PreviewSettings(size=size, samples=1, precision="float64"), BakeContext())
     # inside the disc, the colours are exactly those of the checker behind each pixel
@@ -144,8 +136,8 @@ def test_checker_shows_through_a_transparent_material(tmp_path):
     assert {tuple(c) for c in img[disc].tolist()} == {pv.CHECKER_LIGHT, pv.CHECKER_DARK}
 
 
-def test_transparency_mixed_with_colour_tints_the_checker(tmp_path):
-    m = material("material tinted { output color(front: transparency(ior: 1.0) * linear(#ff8080)) }", tmp_path)
+def test_transparency_mixed_with_colour_tints_the_checker(compiled, tmp_path):
+    m = compiled("material tinted { output color(front: transparency(ior: 1.0) * linear(#ff8080)) }", tmp_path)
     size = 64
     img = pv.render(m, pv.PreviewSettings(size=size, samples=1, precision="float64"), BakeContext())
     x, y = pv.sample_grid(size, 1, (0, size))
@@ -155,8 +147,8 @@ def test_transparency_mixed_with_colour_tints_the_checker(tmp_path):
     assert np.allclose(img[disc][:, 1], expect[:, 1] * (128 / 255), atol=1e-6)
 
 
-def test_lighting_varies_over_the_sphere(tmp_path):
-    m = material("material lit { output color(front: #ffffff * light(direct)) }", tmp_path)
+def test_lighting_varies_over_the_sphere(compiled, tmp_path):
+    m = compiled("material lit { output color(front: #ffffff * light(direct)) }", tmp_path)
     size = 64
     img = pv.render(m, pv.PreviewSettings(size=size, samples=1))
     upper_left = img[world_to_pixel(-0.5, 0.5, size)][0]
@@ -164,14 +156,14 @@ def test_lighting_varies_over_the_sphere(tmp_path):
     assert upper_left > lower_right + 0.2      # the key light is at the upper left
 
 
-def test_nan_pixels_are_magenta(tmp_path):
-    m = material("material bad { output color(front: #000000 / 0) }", tmp_path)
+def test_nan_pixels_are_magenta(compiled, tmp_path):
+    m = compiled("material bad { output color(front: #000000 / 0) }", tmp_path)
     img = pv.render(m, pv.PreviewSettings(size=32, samples=1), FLAT)
     assert img[16, 16].tolist() == list(pv.NAN_COLOR)
 
 
-def test_supersampling_antialiases_the_rim(tmp_path):
-    m = material("material w { output color(front: #ffffff) }", tmp_path)
+def test_supersampling_antialiases_the_rim(compiled, tmp_path):
+    m = compiled("material w { output color(front: #ffffff) }", tmp_path)
     one = pv.render(m, pv.PreviewSettings(size=48, samples=1), FLAT)
     many = pv.render(m, pv.PreviewSettings(size=48, samples=16), FLAT)
     levels = lambda im: len({tuple(c) for c in im.reshape(-1, 3).round(6).tolist()})
@@ -190,17 +182,17 @@ def test_png_of_the_asked_size_and_deterministic(tmp_path):
     assert not list(tmp_path.glob(".*"))      # no temporary left behind
 
 
-def test_exr_is_linear(tmp_path):
+def test_exr_is_linear(compiled, tmp_path):
     import OpenImageIO as oiio
-    m = material("material g { output color(front: rgb(0.25, 0.5, 0.75)) }", tmp_path)
+    m = compiled("material g { output color(front: rgb(0.25, 0.5, 0.75)) }", tmp_path)
     out = tmp_path / "g.exr"
     pv.preview_to_file(m, str(out), pv.PreviewSettings(size=16, samples=1), FLAT)
     buf = oiio.ImageBuf(str(out))
     assert np.allclose(np.asarray(buf.getpixel(8, 8)), (0.25, 0.5, 0.75))
 
 
-def test_errors_are_diagnostics(tmp_path):
-    m = material("material t { output color(front: texture(3, geometry(\"map_u\", \"map_v\", \"\"))) }", tmp_path)
+def test_errors_are_diagnostics(compiled, tmp_path):
+    m = compiled("material t { output color(front: texture(3, geometry(\"map_u\", \"map_v\", \"\"))) }", tmp_path)
     with pytest.raises(MatcError) as e:
         pv.render(m, pv.PreviewSettings(size=8))
     assert [d.code for d in e.value.diagnostics] == ["E700"]
