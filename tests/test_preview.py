@@ -282,14 +282,14 @@ MOVING = 'material mv {\n    output color(front: rgb(1, 0.5, 0.2) * light() + re
 
 @pytest.mark.parametrize("name, frames, exposure", [("p.png", 0, 0.0), ("p.png", 0, 1.5), ("p.exr", 0, 0.0),
                                                      ("p.gif", 0, 0.0), ("a.gif", 3, 0.0), ("a.gif", 2, -1.0)])
-def test_a_preview_encoded_band_by_band_is_byte_for_byte_the_one_kept_whole(tmp_path, monkeypatch, name, frames,
-                                                                           exposure):
+def test_a_preview_encoded_band_by_band_is_byte_for_byte_the_one_kept_whole(compiled, tmp_path, monkeypatch, name,
+                                                                           frames, exposure):
     """The command line's preview is encoded a band at a time as it is
     rendered and keeps no linear pixels; the API's keeps them: the files are
     the same bytes (here in bands of 5 rows)."""
     from matc.imageio.tonemap import DisplayTransform
     monkeypatch.setattr(pv, "BAND_SAMPLES", 48 * 4 * 5)
-    mat = material(MOVING, tmp_path)
+    mat = compiled(MOVING, tmp_path)
     settings = pv.PreviewSettings(size=48, samples=4, animate=pv.TimeRange(0.0, 1.0, frames) if frames else None,
                                   display=DisplayTransform(exposure=exposure))
     kept = pv.preview_to_file(mat, str(tmp_path / f"kept_{name}"), settings)
@@ -298,12 +298,12 @@ def test_a_preview_encoded_band_by_band_is_byte_for_byte_the_one_kept_whole(tmp_
     assert (tmp_path / f"kept_{name}").read_bytes() == (tmp_path / f"streamed_{name}").read_bytes()
 
 
-def test_a_streamed_still_holds_a_band_not_the_picture(tmp_path):
+def test_a_streamed_still_holds_a_band_not_the_picture(compiled, tmp_path):
     """Written band by band, a still's allocations do not grow with its size
     past a band (1024² and 2048², four and sixteen bands); keeping the pixels
     adds a linear frame (2048² x 24 bytes, 96 MiB)."""
     import tracemalloc
-    mat = material('material m { output color(front: rgb(1, 0.5, 0.2) * light()) }\n', tmp_path)
+    mat = compiled('material m { output color(front: rgb(1, 0.5, 0.2) * light()) }\n', tmp_path)
     pv.preview_to_file(mat, str(tmp_path / "warm.png"), pv.PreviewSettings(size=16, samples=1))  # the studio image
     peaks = {}
     for size, keep in ((1024, False), (2048, False), (2048, True)):
