@@ -573,13 +573,14 @@ def test_atomic_output_gets_the_usual_file_mode(tmp_path):
 @pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS and /proc/self/status are Linux's")
 @pytest.mark.slow
 def test_running_out_of_memory_is_a_clear_error_naming_the_limit(tmp_path):
-    # a 4096² preview holds its image (matc-preview(1)): 128 MiB more than an 8² one's peak is not enough
+    # a 4096² preview's bands of samples (a few tens of MiB, matc-preview(1)): 16 MiB more than an 8² one's peak
+    # is not enough (it held its whole image, 384 MiB, until it was written a band at a time)
     from robust_support import BOUNDED_ENV, run_subprocess, vm_peak
 
     def argv(n):
         return ["preview", str(STDLIB / "plain_gray.mat"), "-o", str(tmp_path / f"{n}.png"), "--size", str(n),
                 "--samples", "1"]
-    limit = vm_peak(argv(8)) + (128 << 20)
+    limit = vm_peak(argv(8)) + (16 << 20)
     r = run_subprocess(argv(4096), memory_bytes=limit, env=BOUNDED_ENV, timeout=300)
     err = r.err.decode()
     assert r.status == 2 and "internal error" not in err and "Traceback" not in err, err
