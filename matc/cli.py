@@ -67,8 +67,10 @@ def cli():
 
 
 def main(argv=None):
-    from matc.system import streams
+    from matc.system import collector, streams
     from matc.system.run_state import run_scope
+    if argv is None:            # the process is matc: not a caller's in-process run
+        collector.tune()
     streams.setup()
     with run_scope():           # the run's texts and inputs end with it, in-process runs too
         rc = _run(argv)

@@ -88,6 +88,9 @@ def main() -> None:
     import queue
     import threading
     from matc.frontend.incremental import Cancelled, Session
+    from matc import api            # noqa: F401 - loaded before tune() leaves what is loaded out of collections
+    from matc.system import collector
+    collector.tune()
     # replies on a handle of their own; anything printed by accident goes to standard error
     out = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
     sys.stdout = sys.stderr

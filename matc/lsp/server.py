@@ -568,6 +568,8 @@ def serve() -> None:
     from pygls.io_ import StdoutWriter
     from matc.lsp.framing import FrameReader
     from matc.lsp.transport import pump
+    from matc.system import collector
+    collector.tune()                # the server's modules are loaded by now
     out = os.fdopen(os.dup(sys.__stdout__.fileno()), "wb", buffering=0)
     saved, sys.stdout = sys.stdout, sys.stderr
     code = 1

@@ -1,0 +1,75 @@
+"""matc.system.collector: a process that is matc runs the cyclic collector
+rarely, which is sound only while the front end's work is freed by reference
+counting alone.  So: linting and formatting a file whose materials fail
+leaves (next to) nothing for the collector, whatever the file's size."""
+from __future__ import annotations
+
+import gc
+import subprocess
+import sys
+
+import pytest
+
+import matc
+from matc.frontend.format_pieces import format_pieces
+from matc.frontend.incremental import Session
+from matc.lsp.lint_worker import lint as lsp_lint
+
+
+def failing_materials(n: int) -> str:
+    """Materials that each fail (an undefined name: lowering raises and recovers) and are formatted already."""
+    return "".join(f"material m{i} {{\n    base = rgb(0.5, 0.25, 0.125)\n    output color(front: base * nope{i})\n}}\n\n"
+                   for i in range(n)).rstrip("\n") + "\n"
+
+
+def cyclic_garbage(work) -> int:
+    """How many objects ``work()`` left that only the cyclic collector frees."""
+    work()                  # warm: what is made once per process (the parser, caches) is not counted
+    gc.collect()
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        work()
+        return gc.collect()
+    finally:
+        if was:
+            gc.enable()
+
+
+@pytest.mark.parametrize("what", ["lint", "session lint", "format"])
+def test_the_front_end_makes_no_reference_cycles(tmp_path, what):
+    text = failing_materials(300)
+    path = str(tmp_path / "m.mat")
+    session = Session()         # kept, as the lint process keeps its own
+
+    def work():
+        if what == "lint":
+            got = matc.lint(matc.Source(text, path)).diagnostics
+        elif what == "session lint":
+            session.forget(path)
+            with session.active():
+                got = lsp_lint(text, path)
+        else:
+            got = format_pieces(text, path)
+        assert len(got) >= 300          # the work was done: a finding (or a piece) per material
+    # before: ~30 objects a failed material (its traceback's frames, the lowering's state)
+    assert cyclic_garbage(work) < 50
+
+
+def test_a_matc_process_collects_rarely():
+    """`python -m matc` tunes the collector (an in-process run leaves it alone)."""
+    probe = ("import gc, sys, matc.cli\n"
+             "before = gc.get_threshold()\n"
+             "sys.argv = ['matc', '--version']\n"
+             "try:\n    matc.cli.main()\n"
+             "except SystemExit:\n    pass\n"
+             "print(before[0], gc.get_threshold()[0], gc.get_freeze_count() > 0, file=sys.stderr)\n")
+    got = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    before, after, frozen = got.stderr.split()[-3:]
+    from matc.system.collector import YOUNG
+    assert (int(before), int(after), frozen) == (700, YOUNG, "True")
+    from matc.cli import main
+    gc_before = gc.get_threshold()
+    with pytest.raises(SystemExit):
+        main(["--version"])
+    assert gc.get_threshold() == gc_before
