@@ -178,6 +178,10 @@ def _format(text: str, path: str, chunks=None):
         # parser's contextual lexer splits what the plain lexer reads as one token).
         raise MatcError([diag("E901", f"matc fmt cannot lay out {path}: its tokens are ambiguous "
                                       "(is a keyword run together with a name?); the file is left as it is")])
+    if result == text:
+        # what was given is its own layout (most of an edited document is): the
+        # layout parses to the same tree and comments, being the same text
+        return result, module
     module2, diags2 = parsed(result, chunks and chunks[1])
     same = (not diags2 and module2 is not None
             and _shape(module.items, []) == _shape(module2.items, [])

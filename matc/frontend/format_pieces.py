@@ -137,4 +137,7 @@ def _parsed(text: str, path: str, chunks) -> A.Module:
 def _laid_out(piece: str, path: str) -> str:
     """One piece's layout, on the deep thread already running (format_source would start another)."""
     from matc.frontend.format import _format
-    return _format(piece, path)[0]
+    # Without its leading empty lines (the layout drops them: the separator
+    # stands for them) a piece already laid out is its own layout, which
+    # _format does not parse again to check.
+    return _format(piece.lstrip("\n"), path)[0]
