@@ -158,14 +158,14 @@ def _shape(e, out: list):
     return out
 
 
-def _format(text: str, path: str, chunks=None):
-    """(the layout, its parse)."""
+def _format(text: str, path: str, chunks=None, parsed=None):
+    """(the layout, its parse); ``parsed``: the parse of ``text``, where the caller has it."""
     from matc.frontend.parser import parse
     from matc.frontend.chunks import parse_chunked
 
-    def parsed(t: str, cache):
+    def parse_of(t: str, cache):
         return parse(t, path) if cache is None else parse_chunked(t, path, cache)
-    module, diags = parsed(text, chunks and chunks[0])
+    module, diags = parse_of(text, chunks and chunks[0]) if parsed is None else (parsed, [])
     if diags or module is None:
         raise MatcError(diags or [diag("E100", f"{path} cannot be parsed")])
     try:
@@ -182,7 +182,7 @@ def _format(text: str, path: str, chunks=None):
         # what was given is its own layout (most of an edited document is): the
         # layout parses to the same tree and comments, being the same text
         return result, module
-    module2, diags2 = parsed(result, chunks and chunks[1])
+    module2, diags2 = parse_of(result, chunks and chunks[1])
     same = (not diags2 and module2 is not None
             and _shape(module.items, []) == _shape(module2.items, [])
             and sorted(c.text.rstrip() for c in module.comments) == sorted(c.text for c in module2.comments))

@@ -19,6 +19,7 @@ the file is not cut: it is laid out whole.
 """
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 from typing import Optional
 
@@ -115,9 +116,24 @@ def format_pieces(text: str, path: str, chunks=None, cache: Optional[PieceCache]
         return [(whole, format_source(text, path))]
     chosen = [(k, p) for k, p in enumerate(pieces)
               if lines is None or (p.first_line <= lines[1] and lines[0] <= p.last_line)]
+    trees = {p.text: (module.items[k], p) for k, p in chosen}
     laid = run_deep((cache or PieceCache()).laid_out, path, [p.text for _, p in chosen],
-                    lambda t: _laid_out(t, path))
+                    lambda t: _laid_out(t, path, _piece_module(module, *trees[t])))
     return [(p, separator(p, k) + new) for (k, p), new in zip(chosen, laid)]
+
+
+def _piece_module(module: A.Module, item, piece: Piece) -> A.Module:
+    """The parse of the piece's text without its leading empty lines, made
+    from the file's (its declaration and the comments on its lines, moved up):
+    a piece's text parses alone to just that, as the file is cut only between
+    declarations, where the parser's state is the one a text starts in
+    (matc.frontend.chunks); moving a tree costs about half its parse."""
+    from matc.frontend.chunks import moved_tree
+    first = piece.first_line + len(piece.text) - len(piece.text.lstrip("\n"))
+    lines = [c.span.line for c in module.comments]
+    a, b = bisect.bisect_left(lines, first), bisect.bisect_right(lines, piece.last_line)
+    shift = 1 - first
+    return A.Module(module.path, moved_tree([item], shift), moved_tree(module.comments[a:b], shift))
 
 
 def format_by_pieces(text: str, path: str = "<input>", chunks=None, cache: Optional[PieceCache] = None) -> str:
@@ -134,10 +150,12 @@ def _parsed(text: str, path: str, chunks) -> A.Module:
     return module
 
 
-def _laid_out(piece: str, path: str) -> str:
-    """One piece's layout, on the deep thread already running (format_source would start another)."""
+def _laid_out(piece: str, path: str, module: A.Module) -> str:
+    """One piece's layout, on the deep thread already running (format_source
+    would start another); ``module``: the parse of the piece's text without
+    its leading empty lines."""
     from matc.frontend.format import _format
     # Without its leading empty lines (the layout drops them: the separator
     # stands for them) a piece already laid out is its own layout, which
     # _format does not parse again to check.
-    return _format(piece.lstrip("\n"), path)[0]
+    return _format(piece.lstrip("\n"), path, parsed=module)[0]
