@@ -73,3 +73,17 @@ def test_a_matc_process_collects_rarely():
     with pytest.raises(SystemExit):
         main(["--version"])
     assert gc.get_threshold() == gc_before
+
+
+def test_a_lint_process_collects_rarely():
+    """The language server's lint process tunes the collector; importing matc leaves it alone."""
+    probe = ("import gc, sys\n"
+             "before = gc.get_threshold()[0]\n"
+             "from matc.lsp import lint_worker\n"
+             "imported = gc.get_threshold()[0]\n"
+             "lint_worker.main()\n"         # standard input is empty: it ends at once
+             "print(before, imported, gc.get_threshold()[0], gc.get_freeze_count() > 0, file=sys.stderr)\n")
+    got = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120,
+                         stdin=subprocess.DEVNULL)
+    from matc.system.collector import YOUNG
+    assert got.stderr.split()[-4:] == ["700", "700", str(YOUNG), "True"], got.stderr
