@@ -111,12 +111,13 @@ def wgpu_device():
         pytest.skip(f"no wgpu device: {e}")
 
 
-def scene_block_bytes(interface: dict) -> bytes:
-    """The std140 scene block filled with the interface's values, at its offsets."""
+def scene_block_bytes(interface: dict, values: dict | None = None) -> bytes:
+    """The std140 scene block filled with the interface's values (``values``
+    by name instead, where given), at its offsets."""
     import struct
     block = interface["vulkan"]["scene_block"]
     data = bytearray(block["size"])
-    values = {u["name"]: u["value"] for u in interface["uniforms"]}
+    values = {**{u["name"]: u["value"] for u in interface["uniforms"]}, **(values or {})}
     for m in block["members"]:
         items = values[m["name"]] if m["array"] else [values[m["name"]]]
         for k, item in enumerate(items):
@@ -128,25 +129,41 @@ def scene_block_bytes(interface: dict) -> bytes:
     return bytes(data)
 
 
-def points_resources(interface: dict, records) -> tuple[dict, bytes]:
+def _image_irradiance(interface: dict, material, context) -> dict:
+    """An image environment's irradiance (not in the interface: the engine computes it)."""
+    if context is None or context.environment.kind != "image":
+        return {}
+    from matc.engines.shader_inputs import irradiance
+    return {"matc_env_irradiance": irradiance(material, context, __import__("numpy").float32)}
+
+
+def points_resources(interface: dict, records, context=None, material=None) -> tuple[dict, bytes]:
     """({(set, binding): (buffer kind, bytes or a size)}, push constants) of
-    matc's own points-form SPIR-V, as the interface lays them out."""
+    matc's own points-form SPIR-V, as the interface lays them out; each
+    sampled image ("texture", its RGBA texels) as the wgpu engine fills it
+    from ``context`` (a 1x1 blank where the context uses no image environment),
+    and an image environment's irradiance, ``material``'s as the engine has it."""
     import struct
     import numpy as np
+    from matc.engines.shader_inputs import scene_texture
     n = records.shape[0]
     res = {(1, 0): ("read-only-storage", np.ascontiguousarray(records, np.float32).tobytes()),
            (1, 1): ("storage", n * 12)}
     if interface["vulkan"]["scene_block"]:
-        res[(0, 0)] = ("uniform", scene_block_bytes(interface))
+        res[(0, 0)] = ("uniform", scene_block_bytes(interface, _image_irradiance(interface, material, context)))
+    for image in interface["vulkan"]["samplers"]:
+        got = scene_texture(image["name"], context) if context is not None else None
+        res[(image["set"], image["binding"])] = ("texture", got[0] if got else np.zeros((1, 1, 4), np.float32))
     pushed = interface["points"]["push_constants"]["size"]
     return res, struct.pack("<I", n).ljust(pushed, b"\0")
 
 
-def run_points_spirv(device, spv: bytes, interface: dict, records):
+def run_points_spirv(device, spv: bytes, interface: dict, records, context=None, material=None):
     """The points form's SPIR-V on ``device``: (N, 3) float32 values of the
     (N, stride) float32 surface ``records``, bound as the interface says
-    (scene block set 0 binding 0, points and values set 1, count pushed)."""
-    resources, pushed = points_resources(interface, records)
+    (scene block set 0 binding 0, images after it, points and values set 1,
+    count pushed)."""
+    resources, pushed = points_resources(interface, records, context, material)
     return run_compute(device, spv, resources, pushed, records.shape[0], interface["points"]["local_size"][0])
 
 
@@ -162,6 +179,11 @@ def run_compute(device, spv: bytes, resources: dict, pushed: bytes, n: int, loca
     sets = max(k[0] for k in resources) + 1
     layouts, entries, out = [[] for _ in range(sets)], [[] for _ in range(sets)], None
     for (group, binding), (kind, data) in sorted(resources.items()):
+        if kind == "texture":
+            layouts[group].append({"binding": binding, "visibility": stage,
+                                   "texture": {"sample_type": "unfilterable-float", "view_dimension": "2d"}})
+            entries[group].append({"binding": binding, "resource": _texture(device, data).create_view()})
+            continue
         if isinstance(data, int):
             buf = out = device.create_buffer(size=max(16, data), usage=kinds[kind])
         else:
@@ -183,6 +205,18 @@ def run_compute(device, spv: bytes, resources: dict, pushed: bytes, n: int, loca
     cp.end()
     device.queue.submit([enc.finish()])
     return np.frombuffer(device.queue.read_buffer(out), np.float32)[:n * 3].reshape(n, 3)
+
+
+def _texture(device, pixels):
+    """An rgba32float texture of (H, W, 4) float32 ``pixels``."""
+    import numpy as np
+    import wgpu
+    h, w = pixels.shape[:2]
+    tex = device.create_texture(size=(w, h, 1), format="rgba32float",
+                                usage=wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.COPY_DST)
+    device.queue.write_texture({"texture": tex}, np.ascontiguousarray(pixels, np.float32),
+                               {"bytes_per_row": w * 16, "rows_per_image": h}, (w, h, 1))
+    return tex
 
 
 def hlsl_points_spirv(text: str) -> tuple[bytes, dict]:

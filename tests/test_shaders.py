@@ -83,8 +83,10 @@ def test_scene_block_offsets_are_the_ones_spirv_reflects(tmp_path):
     assert (ubo["set"], ubo["binding"], ubo["block_size"]) == (0, 0, block["size"])
     members = reflected["types"][ubo["type"]]["members"]
     assert [(m["name"], m["offset"]) for m in members] == [(m["name"], m["offset"]) for m in block["members"]]
+    # sampled images without a sampler (naga, wgpu's SPIR-V reader, takes no combined image sampler)
     assert {s["name"]: s["binding"] for s in res.interface["vulkan"]["samplers"]} == \
-        {t["name"]: t["binding"] for t in reflected.get("textures", [])}
+        {t["name"]: t["binding"] for t in reflected["separate_images"]} == {"matc_env_image": 1}
+    assert not reflected.get("textures") and not reflected.get("separate_samplers")
 
 
 # --------------------------------------------------------------------------- every target, end to end
@@ -123,6 +125,13 @@ def test_vulkan_interfaces_follow_the_schema():
             res = emit_glsl(_program(path), form=form, dialect="vulkan", context=CONTEXT)
             errors = [e.message for e in v.iter_errors(json.loads(json.dumps(res.interface)))]
             assert not errors, (path.name, form, errors)
+    # the vulkan key is closed: an image's type is the samplerless texture2D, and nothing else is there
+    itf = emit_glsl(_program(GOLDEN[0]), form="points", dialect="vulkan", context=CONTEXT).interface
+    assert [s["type"] for s in itf["vulkan"]["samplers"]] == ["texture2D", "texture2D"]
+    for broken in ({"type": "sampler2D"}, {"filter": "linear"}):
+        bad = json.loads(json.dumps(itf))
+        bad["vulkan"]["samplers"][0].update(broken)
+        assert not v.is_valid(bad), broken
 
 
 @pytest.mark.slow

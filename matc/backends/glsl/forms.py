@@ -373,6 +373,28 @@ def _assemble(version, form, functions, needs, request, source_name, context) ->
 #: JSON Schema (draft 2020-12) of the interface JSON, version INTERFACE_VERSION;
 #: matc-glsl(7) says what each key means.
 _NAME = {"type": "string", "pattern": "^[A-Za-z_][A-Za-z0-9_]*$"}
+_COUNT = {"type": "integer", "minimum": 0}
+#: the Vulkan dialect's resources (module vulkan), closed: a key added there and not here fails the tests
+_VULKAN = {"type": "object", "required": ["scene_block", "samplers"], "additionalProperties": False, "properties": {
+    "scene_block": {"anyOf": [{"type": "null"}, {
+        "type": "object", "required": ["name", "set", "binding", "layout", "size", "members"],
+        "additionalProperties": False, "properties": {
+            "name": {"const": vulkan.SCENE_BLOCK}, "set": {"const": vulkan.SCENE_SET},
+            "binding": {"const": vulkan.SCENE_BINDING}, "layout": {"const": "std140"},
+            "size": {"type": "integer", "minimum": 16, "multipleOf": 16},
+            "members": {"type": "array", "minItems": 1, "items": {
+                "type": "object", "required": ["name", "type", "array", "offset", "stride"],
+                "additionalProperties": False, "properties": {
+                    "name": _NAME, "type": {"enum": ["int", "uint", "vec3", "vec4"]}, "offset": _COUNT,
+                    "array": {"type": ["integer", "null"], "minimum": 1},
+                    "stride": {"type": ["integer", "null"], "minimum": 16}}}}}}]},
+    # a sampled image without a sampler (texture2D): naga, wgpu's SPIR-V reader, takes no combined one
+    "samplers": {"type": "array", "items": {
+        "type": "object", "required": ["name", "set", "binding", "type"], "additionalProperties": False,
+        "properties": {"name": _NAME, "set": {"const": vulkan.SCENE_SET},
+                       "binding": {"type": "integer", "minimum": vulkan.SCENE_BINDING + 1},
+                       "type": {"const": "texture2D"}}}},
+}}
 INTERFACE_SCHEMA = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
     "title": "matc GLSL interface",
@@ -408,7 +430,7 @@ INTERFACE_SCHEMA = {
                                                   "function"]},
         "function": {"type": "object", "required": ["name", "material", "output", "side", "returns",
                                                     "parameters", "calls"]},
-        "vulkan": {"type": "object", "required": ["scene_block", "samplers"]},
+        "vulkan": _VULKAN,
     },
     "additionalProperties": False,
 }

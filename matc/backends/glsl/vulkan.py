@@ -2,7 +2,10 @@
 as ``glslangValidator -V`` takes it.  Vulkan has no loose uniforms and no
 initialisers, so the scene's values go into one std140 uniform block (set 0,
 binding 0) whose layout, offsets and default values the interface gives; the
-samplers follow it in set 0; what a complete form writes (the compute form's
+bitmaps and the environment image follow it in set 0 as sampled images
+without a sampler (``texture2D``, GL_EXT_samplerless_texture_functions:
+matc only fetches texels, and naga, wgpu's SPIR-V reader, takes no combined
+image sampler); what a complete form writes (the compute form's
 image, the points form's buffers) is set 1, and its few per-dispatch values
 are push constants.  The block has no instance name, so the functions read
 ``matc_light_count`` and the rest exactly as in the OpenGL dialect."""
@@ -42,7 +45,8 @@ def std140_layout(members) -> tuple[list[dict], int]:
 def scene_declarations(uniforms: dict) -> tuple[str, dict]:
     """(GLSL, interface entry) of the scene's uniforms (scene.declare_uniform's
     entries): the non-opaque ones as the std140 block, then one binding per
-    sampler.  An empty scene declares nothing (the block would be empty)."""
+    image (the interface's "samplers", each a texture2D).  An empty scene
+    declares nothing (the block would be empty)."""
     plain = [u for u in uniforms.values() if u["type"] != "sampler2D"]
     samplers = [u for u in uniforms.values() if u["type"] == "sampler2D"]
     text, info = "", {"scene_block": None, "samplers": []}
@@ -55,9 +59,13 @@ def scene_declarations(uniforms: dict) -> tuple[str, dict]:
                 + "\n".join(lines) + "\n};\n")
         info["scene_block"] = {"name": SCENE_BLOCK, "set": SCENE_SET, "binding": SCENE_BINDING,
                                "layout": "std140", "size": size, "members": layout}
+    if samplers:
+        # A sampled image without a sampler: matc only fetches texels (texelFetch,
+        # textureSize), and naga, wgpu's SPIR-V reader, takes no combined image sampler.
+        text += "#extension GL_EXT_samplerless_texture_functions : require\n"
     for k, u in enumerate(samplers, start=SCENE_BINDING + 1):
-        text += f"layout(set = {SCENE_SET}, binding = {k}) uniform sampler2D {u['name']};\n"
-        info["samplers"].append({"name": u["name"], "set": SCENE_SET, "binding": k})
+        text += f"layout(set = {SCENE_SET}, binding = {k}) uniform texture2D {u['name']};\n"
+        info["samplers"].append({"name": u["name"], "set": SCENE_SET, "binding": k, "type": "texture2D"})
     return text, info
 
 
