@@ -24,22 +24,22 @@ def _best_ms(fn, repeat: int, clock=time.process_time) -> float:
     """The best of ``repeat`` runs of ``fn``, in ms of ``clock``: this process's
     CPU time by default (the 2-core machine is shared; its wall clock is not
     matc's), each run with the literal cache empty, as a fresh process has it."""
-    from matc.backends.glsl.literals import _literal_of_bits
+    from matc.backends.glsl import literals
     best = float("inf")
     for _ in range(repeat):
-        _literal_of_bits.cache_clear()
+        literals._LITERALS.clear()
         t = clock()
         fn()
         best = min(best, clock() - t)
     return best * 1000
 
 
-def main() -> int:
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--tools", action="store_true", help="also time spirv, hlsl and msl with their tools")
     ap.add_argument("--material", action="append", help="only this stdlib material (repeatable)")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     from matc.backends.glsl import emit_glsl
     from matc.backends.shaders import emit_shader
     from matc.compiler import compile_paths

@@ -210,3 +210,19 @@ def test_bench_escapes_a_material_name_from_json(tmp_path):
     assert r.status == 0, r.text
     assert b"\x1b" not in r.out and "\u202e".encode() not in r.out
     assert b"\\x1b]0;pwned\\x07" in r.out
+
+
+def test_bench_shaders_times_each_form_against_the_budget(capsys):
+    """The generation benchmark runs (it once imported a literal cache that had moved)."""
+    import sys
+    sys.path.insert(0, str(ROOT / "bench"))
+    try:
+        import bench_shaders
+    finally:
+        sys.path.pop(0)
+    status = bench_shaders.main(["--repeat", "1", "--material", "toon"])
+    lines = capsys.readouterr().out.splitlines()
+    row = lines[1].split()
+    assert row[0] == "toon" and len(row) == 4 and all(float(t) > 0 for t in row[1:])
+    worst = float(lines[-1].split()[3])
+    assert worst == max(float(t) for t in row[1:]) and status == (0 if worst <= bench_shaders.BUDGET_MS else 1)
