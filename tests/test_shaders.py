@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -87,6 +88,24 @@ def test_scene_block_offsets_are_the_ones_spirv_reflects(tmp_path):
     assert {s["name"]: s["binding"] for s in res.interface["vulkan"]["samplers"]} == \
         {t["name"]: t["binding"] for t in reflected["separate_images"]} == {"matc_env_image": 1}
     assert not reflected.get("textures") and not reflected.get("separate_samplers")
+
+
+def test_vulkan_noise_tables_are_indexed_in_place(tmp_path):
+    """The tables are Private variables in the Vulkan dialect: glslang copies a
+    const array into a function variable at each index with a variable (256
+    stores each, 11 s of lavapipe's CPU to compile marble), but HLSL and MSL,
+    whose pasted function has no entry point to fill a Private variable, keep
+    them constant."""
+    need("glslangValidator", "spirv-val", "spirv-cross")
+    if shutil.which("spirv-dis") is None:
+        pytest.skip("spirv-dis is not installed (Debian: spirv-tools)")
+    program = _program(ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat")
+    (tmp_path / "m.spv").write_bytes(emit_shader(program, "spirv", glsl_form="points").output)
+    text = subprocess.run(["spirv-dis", str(tmp_path / "m.spv")], capture_output=True, text=True, check=True).stdout
+    assert "OpVariable %_ptr_Private__arr_int_uint_256 Private" in text
+    assert not re.search(r"OpVariable %_ptr_Function__arr_int", text)
+    assert "static const int matc_perm[256] = {" in emit_shader(program, "hlsl").output.decode()
+    assert "constant spvUnsafeArray<int, 256> matc_perm = " in emit_shader(program, "msl").output.decode()
 
 
 # --------------------------------------------------------------------------- every target, end to end

@@ -14,7 +14,7 @@ from typing import NamedTuple, Optional
 from matc.backends.glsl import vulkan
 from matc.backends.glsl.emit import side_functions, sides
 from matc.backends.glsl.function_form import layer_expr, wrapper, wrapper_name
-from matc.backends.glsl.library import helpers
+from matc.backends.glsl.library import helpers, noise_tables
 from matc.backends.glsl.literals import const_value
 from matc.backends.glsl.names import comment_text, function_name, layer_field
 from matc.backends.glsl.scene import Needs, usage_error
@@ -344,7 +344,7 @@ def _assemble(version, form, functions, needs, request, source_name, context) ->
         parts.append(uniforms)
     for name, helper in helpers().items():     # fixed order: deterministic output
         if name in needs.helpers:
-            parts.append(helper.code)
+            parts.append(noise_tables(private=True) if vk and name == "noise_tables" else helper.code)
     for sf, code in functions:
         parts.append(code)
     interface = _interface(version, form, members, needs, functions, context)

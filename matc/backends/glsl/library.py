@@ -9,6 +9,8 @@ hold the environment's atan2 and asin kernels and the lattice walks of noise.
 """
 from __future__ import annotations
 
+import functools
+
 from importlib import resources
 from typing import NamedTuple
 
@@ -25,10 +27,10 @@ class Helper(NamedTuple):
     needs: tuple = ()
 
 
-def _int_array(name: str, values) -> str:
+def _int_array(name: str, values, storage: str) -> str:
     rows = [", ".join(str(v) for v in values[i:i + 16]) for i in range(0, len(values), 16)]
     body = ",\n    ".join(rows)
-    return f"const int {name}[{len(values)}] = int[{len(values)}](\n    {body});\n"
+    return f"{storage}int {name}[{len(values)}] = int[{len(values)}](\n    {body});\n"
 
 
 def int_tables() -> dict[str, tuple]:
@@ -37,17 +39,24 @@ def int_tables() -> dict[str, tuple]:
             "matc_point_salt": (*nt.POINT_JITTER_SALT, nt.POINT_VALUE_SALT)}
 
 
-def noise_tables() -> str:
-    """The tables of matc.semantics.noise_tables as GLSL constants."""
+@functools.lru_cache(maxsize=None)
+def noise_tables(private: bool = False) -> str:
+    """The tables of matc.semantics.noise_tables as GLSL constants; the
+    integer arrays, with ``private``, as global variables that nothing writes
+    (the Vulkan dialect's: glslang copies a const array into a function
+    variable at every index with a variable, 256 stores that LLVM, lavapipe's
+    compiler, took 11 s of CPU to compile for marble; a Private variable is
+    indexed in place, as WGSL's var<private> is)."""
     assert nt.PERIOD == len(nt.PERM) == 256, "the GLSL noise masks with & 255"
     tables = int_tables()
     salts = tables["matc_point_salt"]
+    storage = "" if private else "const "
     return ("// Noise tables: matc.semantics.noise_tables (Perlin's improved-noise permutation and "
             "gradients).\n"
-            + _int_array("matc_perm", tables["matc_perm"])
-            + _int_array("matc_grad", tables["matc_grad"])
+            + _int_array("matc_perm", tables["matc_perm"], storage)
+            + _int_array("matc_grad", tables["matc_grad"], storage)
             + f"const float matc_period = {float_literal(float(nt.PERIOD))};\n"
-            + f"const int matc_point_salt[4] = int[4]({', '.join(str(s) for s in salts)});\n"
+            + f"{storage}int matc_point_salt[4] = int[4]({', '.join(str(s) for s in salts)});\n"
             + f"const float matc_point_jitter_scale = {float_literal(nt.POINT_JITTER_SCALE)};\n"
             + f"const float matc_point_value_scale = {float_literal(nt.POINT_VALUE_SCALE)};\n")
 

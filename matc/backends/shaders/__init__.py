@@ -73,6 +73,12 @@ def emit_shader(program, target: str, *, stage: Optional[str] = None, glsl_form:
     if target in ("glsl", "glsl-vulkan"):
         return Shader(res.source.encode("utf-8", "backslashreplace"), res.interface)
     source = res.source
+    if target in ("hlsl", "msl"):
+        # SPIRV-Cross writes a Private array's initialiser as stores in the entry
+        # point, which the pasted function form has none of: HLSL and MSL start
+        # from the const tables (static const in HLSL, MSL's constant)
+        from matc.backends.glsl.library import noise_tables
+        source = source.replace(noise_tables(private=True), noise_tables())
     if form == "function":
         source = spirv.harness(source, res.interface["function"])
     spv = spirv.compile_spirv(source, form, target)
