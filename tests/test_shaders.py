@@ -323,9 +323,9 @@ def test_cli_hlsl_and_interface(tmp_path):
 
 # --------------------------------------------------------------------------- SPIR-V on a real driver
 
-#: stdlib materials without a bitmap or an image environment (naga, wgpu's
-#: SPIR-V reader, takes no combined image sampler) and small enough for
-#: lavapipe to compile in seconds
+#: stdlib materials whose SPIR-V has the evaluator's bits on lavapipe (every
+#: one is within the documented agreement: naga, wgpu's SPIR-V reader, drops
+#: NoContraction, so elsewhere the driver may fuse; see the test after this one)
 WGPU_STDLIB = ("fog", "plain_gray", "rim", "toon")
 
 
@@ -361,6 +361,54 @@ def test_spirv_on_wgpu_agrees_with_the_float32_evaluator_bit_for_bit(name):
         ref = evaluate(m, "color", "front", points=pts, context=ctx, dtype=np.float32).reshape(n, 3)
         same = _same_bits(got, ref) | ~np.isfinite(ref)
         assert same.all(), (what, np.argwhere(~same)[:5].tolist(), got[~same][:5], ref[~same][:5])
+
+
+@pytest.fixture(scope="module")
+def images(tmp_path_factory):
+    from test_glsl_gl import images as make
+    return make.__wrapped__(tmp_path_factory)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
+def test_spirv_on_wgpu_agrees_with_the_evaluator_for_every_stdlib_material(path, images):
+    """Every stdlib material's points-form SPIR-V through wgpu, its bitmaps
+    bound as sampled images, at the bake plane and the extremes, with and
+    without a sky and lights: the documented agreement with the float32
+    evaluator (test_glsl_gl.assert_close), not its bits; with an image
+    environment too, at the plane (the image bound, its irradiance in the
+    scene block).  naga, wgpu's SPIR-V
+    reader, drops NoContraction (GLSL's precise), so the driver may fuse a
+    multiply and an add: on lavapipe brushed_metal is 1 ulp off the evaluator
+    at 169 of 1200 values where the GL and wgpu engines have its bits (the
+    WGSL pins the rounding itself, matc_exact)."""
+    import numpy as np
+    from shader_support import run_points_spirv, wgpu_device
+    from test_glsl_gl import CONTEXTS, _context_for, _extreme_points, _sides, assert_close
+    from matc.engines.evaluate import evaluate, plane_points
+    from matc.engines.gl_compute import _records
+    need("glslangValidator", "spirv-val")
+    device = wgpu_device()
+    from matc.ir.context import Environment
+    program = _program(path)
+    contexts = {**{k: CONTEXTS[k] for k in ("default", "sky+point")},
+                "env-image": {"environment": Environment("image", file=images["env_rgba"])}}
+    for ctxname, kw in contexts.items():
+        ctx = _context_for(program, images, **kw)
+        m, label, side = next(_sides(program))
+        res = emit_shader(program, "spirv", glsl_form="points", material=m.name, output=label, side=side,
+                          context=ctx)
+        layers = {entry["member"]: entry["layer"] for entry in res.interface["layers"]}
+        layout = [dict(item, layer=layers.get(item["member"]))
+                  for item in res.interface["points"]["points"]["layout"]]
+        sets = [("plane", (plane_points(37, 23, context=ctx, side=side), 37 * 23))]
+        if ctxname != "env-image":      # there GL and the wgpu engine give NaN too (car_paint): not SPIR-V's
+            sets.append(("extremes", _extreme_points(100)))
+        for what, (pts, n) in sets:
+            records = _records(m, pts, ctx, layout, n)
+            got = run_points_spirv(device, res.output, res.interface, records, ctx, m)
+            ref = evaluate(m, label, side, points=pts, context=ctx, dtype=np.float32).reshape(n, 3)
+            assert_close(got, ref, f"{path.stem} {ctxname} {what}")
 
 
 @pytest.mark.slow
