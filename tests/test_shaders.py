@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -83,8 +84,28 @@ def test_scene_block_offsets_are_the_ones_spirv_reflects(tmp_path):
     assert (ubo["set"], ubo["binding"], ubo["block_size"]) == (0, 0, block["size"])
     members = reflected["types"][ubo["type"]]["members"]
     assert [(m["name"], m["offset"]) for m in members] == [(m["name"], m["offset"]) for m in block["members"]]
+    # sampled images without a sampler (naga, wgpu's SPIR-V reader, takes no combined image sampler)
     assert {s["name"]: s["binding"] for s in res.interface["vulkan"]["samplers"]} == \
-        {t["name"]: t["binding"] for t in reflected.get("textures", [])}
+        {t["name"]: t["binding"] for t in reflected["separate_images"]} == {"matc_env_image": 1}
+    assert not reflected.get("textures") and not reflected.get("separate_samplers")
+
+
+def test_vulkan_noise_tables_are_indexed_in_place(tmp_path):
+    """The tables are Private variables in the Vulkan dialect: glslang copies a
+    const array into a function variable at each index with a variable (256
+    stores each, 11 s of lavapipe's CPU to compile marble), but HLSL and MSL,
+    whose pasted function has no entry point to fill a Private variable, keep
+    them constant."""
+    need("glslangValidator", "spirv-val", "spirv-cross")
+    if shutil.which("spirv-dis") is None:
+        pytest.skip("spirv-dis is not installed (Debian: spirv-tools)")
+    program = _program(ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat")
+    (tmp_path / "m.spv").write_bytes(emit_shader(program, "spirv", glsl_form="points").output)
+    text = subprocess.run(["spirv-dis", str(tmp_path / "m.spv")], capture_output=True, text=True, check=True).stdout
+    assert "OpVariable %_ptr_Private__arr_int_uint_256 Private" in text
+    assert not re.search(r"OpVariable %_ptr_Function__arr_int", text)
+    assert "static const int matc_perm[256] = {" in emit_shader(program, "hlsl").output.decode()
+    assert "constant spvUnsafeArray<int, 256> matc_perm = " in emit_shader(program, "msl").output.decode()
 
 
 # --------------------------------------------------------------------------- every target, end to end
@@ -123,6 +144,13 @@ def test_vulkan_interfaces_follow_the_schema():
             res = emit_glsl(_program(path), form=form, dialect="vulkan", context=CONTEXT)
             errors = [e.message for e in v.iter_errors(json.loads(json.dumps(res.interface)))]
             assert not errors, (path.name, form, errors)
+    # the vulkan key is closed: an image's type is the samplerless texture2D, and nothing else is there
+    itf = emit_glsl(_program(GOLDEN[0]), form="points", dialect="vulkan", context=CONTEXT).interface
+    assert [s["type"] for s in itf["vulkan"]["samplers"]] == ["texture2D", "texture2D"]
+    for broken in ({"type": "sampler2D"}, {"filter": "linear"}):
+        bad = json.loads(json.dumps(itf))
+        bad["vulkan"]["samplers"][0].update(broken)
+        assert not v.is_valid(bad), broken
 
 
 @pytest.mark.slow
@@ -295,9 +323,9 @@ def test_cli_hlsl_and_interface(tmp_path):
 
 # --------------------------------------------------------------------------- SPIR-V on a real driver
 
-#: stdlib materials without a bitmap or an image environment (naga, wgpu's
-#: SPIR-V reader, takes no combined image sampler) and small enough for
-#: lavapipe to compile in seconds
+#: stdlib materials whose SPIR-V has the evaluator's bits on lavapipe (every
+#: one is within the documented agreement: naga, wgpu's SPIR-V reader, drops
+#: NoContraction, so elsewhere the driver may fuse; see the test after this one)
 WGPU_STDLIB = ("fog", "plain_gray", "rim", "toon")
 
 
@@ -333,6 +361,54 @@ def test_spirv_on_wgpu_agrees_with_the_float32_evaluator_bit_for_bit(name):
         ref = evaluate(m, "color", "front", points=pts, context=ctx, dtype=np.float32).reshape(n, 3)
         same = _same_bits(got, ref) | ~np.isfinite(ref)
         assert same.all(), (what, np.argwhere(~same)[:5].tolist(), got[~same][:5], ref[~same][:5])
+
+
+@pytest.fixture(scope="module")
+def images(tmp_path_factory):
+    from test_glsl_gl import images as make
+    return make.__wrapped__(tmp_path_factory)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
+def test_spirv_on_wgpu_agrees_with_the_evaluator_for_every_stdlib_material(path, images):
+    """Every stdlib material's points-form SPIR-V through wgpu, its bitmaps
+    bound as sampled images, at the bake plane and the extremes, with and
+    without a sky and lights: the documented agreement with the float32
+    evaluator (test_glsl_gl.assert_close), not its bits; with an image
+    environment too, at the plane (the image bound, its irradiance in the
+    scene block).  naga, wgpu's SPIR-V
+    reader, drops NoContraction (GLSL's precise), so the driver may fuse a
+    multiply and an add: on lavapipe brushed_metal is 1 ulp off the evaluator
+    at 169 of 1200 values where the GL and wgpu engines have its bits (the
+    WGSL pins the rounding itself, matc_exact)."""
+    import numpy as np
+    from shader_support import run_points_spirv, wgpu_device
+    from test_glsl_gl import CONTEXTS, _context_for, _extreme_points, _sides, assert_close
+    from matc.engines.evaluate import evaluate, plane_points
+    from matc.engines.gl_compute import _records
+    need("glslangValidator", "spirv-val")
+    device = wgpu_device()
+    from matc.ir.context import Environment
+    program = _program(path)
+    contexts = {**{k: CONTEXTS[k] for k in ("default", "sky+point")},
+                "env-image": {"environment": Environment("image", file=images["env_rgba"])}}
+    for ctxname, kw in contexts.items():
+        ctx = _context_for(program, images, **kw)
+        m, label, side = next(_sides(program))
+        res = emit_shader(program, "spirv", glsl_form="points", material=m.name, output=label, side=side,
+                          context=ctx)
+        layers = {entry["member"]: entry["layer"] for entry in res.interface["layers"]}
+        layout = [dict(item, layer=layers.get(item["member"]))
+                  for item in res.interface["points"]["points"]["layout"]]
+        sets = [("plane", (plane_points(37, 23, context=ctx, side=side), 37 * 23))]
+        if ctxname != "env-image":      # there GL and the wgpu engine give NaN too (car_paint): not SPIR-V's
+            sets.append(("extremes", _extreme_points(100)))
+        for what, (pts, n) in sets:
+            records = _records(m, pts, ctx, layout, n)
+            got = run_points_spirv(device, res.output, res.interface, records, ctx, m)
+            ref = evaluate(m, label, side, points=pts, context=ctx, dtype=np.float32).reshape(n, 3)
+            assert_close(got, ref, f"{path.stem} {ctxname} {what}")
 
 
 @pytest.mark.slow
