@@ -11,7 +11,6 @@ import OpenImageIO as oiio
 import pytest
 from cli_support import matc
 from robust_support import run_subprocess
-from test_preview import material
 
 from matc.compiler import compile_paths
 from matc.diagnostics import MatcError
@@ -67,8 +66,8 @@ def test_studio_is_the_preview_default_and_a_spelling_everywhere():
     assert pv.preview_context(BakeContext(environment=mine)).environment == mine
 
 
-def test_a_mirror_shows_the_key_light_where_it_should(tmp_path):
-    m = material("material mirror { output color(front: reflection()) }", tmp_path)
+def test_a_mirror_shows_the_key_light_where_it_should(compiled, tmp_path):
+    m = compiled("material mirror { output color(front: reflection()) }", tmp_path)
     size = 96
     px = pv.render(m, pv.PreviewSettings(size=size, samples=1))
     lum = px.sum(axis=2)
@@ -137,12 +136,12 @@ def test_irradiance_of_the_studio_is_close_to_the_cosine_integral():
     assert worst < 0.1 * brightest        # measured: 0.031 of 0.58 (orders 0-2 smooth the sharp boxes)
 
 
-def test_ambient_light_from_an_image_depends_on_the_normal(tmp_path):
+def test_ambient_light_from_an_image_depends_on_the_normal(compiled, tmp_path):
     h, w = 32, 64
     z = texel_directions(w, h)[..., 2]
     path = write_exr(tmp_path / "env.exr", np.repeat((z > 0)[..., None], 3, axis=2).astype(np.float32))
     ctx = BakeContext(environment=Environment("image", file=path))
-    m = material("material a { output color(front: light(ambient)) }", tmp_path)
+    m = compiled("material a { output color(front: light(ambient)) }", tmp_path)
     pts = {"u": np.zeros(2), "v": np.zeros(2), "normal": np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]),
            "eye": (0.0, 0.0, 1.0), "position": np.zeros((2, 3)), "view": np.array([[0.0, 0.0, 1.0]] * 2)}
     up, down = evaluate(m, points=pts, context=ctx, dtype=F64)
