@@ -203,6 +203,8 @@ def watch_latency(saves: int = 20) -> None:
 
 
 def main() -> None:
+    from matc.system import collector
+    collector.tune()        # as `matc push` and `matc watch` run: the collector as matc's own processes set it
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--server", help="HOST:PORT of a running Verse server (default: start the test host)")
     args = ap.parse_args()

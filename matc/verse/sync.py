@@ -12,9 +12,7 @@ left over is destroyed.
 """
 from __future__ import annotations
 
-import gc
 import time
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Optional
 
@@ -104,31 +102,6 @@ def push(session: Session, node: MaterialNode, layout: Layout, *, verify: bool =
 
 
 def push_all(session: Session, work: list, *, verify: bool = True, limit: Optional[float] = None) -> list[Pushed]:
-    """_push_all without the cyclic garbage collector's passes (see _no_gc_passes)."""
-    with _no_gc_passes():
-        return _push_all(session, work, verify=verify, limit=limit)
-
-
-@contextmanager
-def _no_gc_passes():
-    """The cyclic collector paused while a push runs, and put back as it was.
-    A push makes a few containers per fragment (the per-id records of what
-    is in flight, the mirror's entries), the short-lived ones freed by
-    reference counting;
-    but every 700 of them start a collection, and the older generations'
-    walk the whole heap, the material's 65,000 fragments with it: 116 of the
-    138 ms that recording 65,000 fragments as sent took (matc/verse/session.py
-    send_fragments, measured with and without)."""
-    was = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if was:
-            gc.enable()
-
-
-def _push_all(session: Session, work: list, *, verify: bool = True, limit: Optional[float] = None) -> list[Pushed]:
     """For each (node, layout): send what the node lacks until the server's
     echo holds exactly ``layout.slots``; with ``verify``, prove it with a
     fresh subscription (the server sends all the node holds).  E943 when a
