@@ -165,3 +165,31 @@ def test_a_bake_interrupted_while_writing_leaves_no_temporary_file(sig, tmp_path
     assert b"Traceback" not in err, err
     left = [n for n in os.listdir(tmp_path) if n != "m.mat"]
     assert left == [], f"left after {sig.name}: {left}"
+
+
+@POSIX
+@pytest.mark.parametrize("name, command, what", [("SIGINT", "preview", "p.png"), ("SIGTERM", "preview", "a.gif"),
+                                                 ("SIGTERM", "bake", "b.png")])
+@pytest.mark.slow
+def test_an_image_interrupted_while_its_bands_are_written_leaves_its_earlier_file(tmp_path, name, command, what):
+    """matc preview opens its file before the first band is rendered (a still
+    is written as its bands come, an animation's frames as they are made), as
+    a bake does: a signal then leaves the earlier file as it was, no
+    temporary file, and one line on standard error (libpng's complaint about
+    the unfinished PNG it was told to close is not shown)."""
+    signum = getattr(signal, name)
+    earlier = b"an earlier image that must survive"
+    (tmp_path / what).write_bytes(earlier)
+    animate = ["--animate", "0:1", "--frames", "40"] if what.endswith(".gif") else []
+    size = ["--size", "2048"] if command == "preview" else ["--size", "4096", "-q"]
+    proc = cli_support.start(command, MARBLE, "-o", what, *size, "--samples", "16", *animate, cwd=tmp_path)
+    deadline = time.monotonic() + HANG
+    while not temps(tmp_path):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.02)
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=HANG)
+    assert proc.returncode == 128 + signum, err
+    assert temps(tmp_path) == [] and sorted(p.name for p in tmp_path.iterdir()) == [what]
+    assert (tmp_path / what).read_bytes() == earlier
+    assert err.decode().strip().splitlines() == [f"matc: interrupted by {name}; no output was left half-written"]

@@ -271,6 +271,31 @@ def image_spec(encoding: Encoding, channels: tuple, width: int, height: int, met
     return spec
 
 
+def discard_output(out) -> None:
+    """Close an OpenImageIO output whose file is being thrown away, with what
+    its format's library prints of the unfinished file (libpng's "No IDATs
+    written into file", straight to file descriptor 2) kept off standard
+    error: the run says once, at the edge, that nothing was left half-written."""
+    import os
+    import sys
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError, AttributeError):      # no standard error to keep clean
+        out.close()
+        return
+    try:
+        quiet = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(quiet, 2)
+        finally:
+            os.close(quiet)
+        out.close()
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
 class ImageWriter:
     """Scanlines into ``tmp`` (the temporary file); errors name ``path``, the
     output.  A mip-mapped file is written in bands too, its lower levels made
@@ -293,7 +318,13 @@ class ImageWriter:
             self.out = MipWriter(tmp, path, self.spec, encoding.kind, encoding.pixel_type)
             return
         self.out = oiio.ImageOutput.create(tmp)
-        if self.out is None or not self.out.open(tmp, self.spec):
+        try:
+            opened = self.out is not None and self.out.open(tmp, self.spec)
+        except BaseException:           # a signal while it opened: nothing holds the writer to abandon it
+            if self.out is not None:
+                discard_output(self.out)
+            raise
+        if not opened:
             msg = (self.out.geterror() if self.out is not None else oiio.geterror()) or "unknown error"
             raise write_error(path, msg.strip())
 
@@ -312,7 +343,7 @@ class ImageWriter:
 
     def abandon(self):
         """Close without checking: the file is being discarded."""
-        self.out.abandon() if self.own_writer else self.out.close()
+        self.out.abandon() if self.own_writer else discard_output(self.out)
 
 
 class BehindWriter:

@@ -59,6 +59,7 @@ import numpy as np
 from matc.version import __version__
 from matc.system.atomic import atomic_path, write_error
 from matc.ir.context import STUDIO_ENVIRONMENT, BakeContext, Environment, LightSource, normalize
+from matc.imageio.files import discard_output
 from matc.imageio.tonemap import DisplayTransform
 from matc.diagnostics import MatcError, diag
 from matc.display import display
@@ -422,11 +423,15 @@ def _write(frames: Iterable, path: str, fmt, attributes: dict, *, count: int = 1
         if out is None or not out.open(tmp, [spec] * count if count > 1 else spec):
             msg = (out.geterror() if out is not None else oiio.geterror()) or "unknown error"
             raise write_error(path, msg.strip())
-        ok = out.write_image(np.ascontiguousarray(first))
-        del first
-        for frame in frames:
-            ok = ok and out.open(tmp, spec, "AppendSubimage")
-            ok = ok and out.write_image(np.ascontiguousarray(frame))
+        try:
+            ok = out.write_image(np.ascontiguousarray(first))
+            del first
+            for frame in frames:
+                ok = ok and out.open(tmp, spec, "AppendSubimage")
+                ok = ok and out.write_image(np.ascontiguousarray(frame))
+        except BaseException:
+            discard_output(out)     # let go before atomic_path removes it (Windows keeps an open file)
+            raise
         err = out.geterror()
         if not out.close() or not ok:
             raise write_error(path, (err or out.geterror() or "unknown error").strip())
@@ -678,9 +683,13 @@ def _write_rows(strips: Iterable, path: str, spec) -> None:
             msg = (out.geterror() if out is not None else oiio.geterror()) or "unknown error"
             raise write_error(path, msg.strip())
         y, ok = 0, True
-        for strip in strips:
-            ok = ok and out.write_scanlines(y, y + len(strip), 0, np.ascontiguousarray(strip))
-            y += len(strip)
+        try:
+            for strip in strips:        # made as they are written: a band's failure or a signal stops it here
+                ok = ok and out.write_scanlines(y, y + len(strip), 0, np.ascontiguousarray(strip))
+                y += len(strip)
+        except BaseException:
+            discard_output(out)     # let go before atomic_path removes it (Windows keeps an open file)
+            raise
         err = out.geterror()
         if not out.close() or not ok:
             raise write_error(path, (err or out.geterror() or "unknown error").strip())

@@ -247,7 +247,12 @@ def _open_sinks(stack: contextlib.ExitStack, plan: SetPlan, sinks: dict, paths: 
             sink.spool = HeightSpool(paths[name], settings.dtype, len(sink.channels), settings.width)
             stack.callback(sink.spool.close)
         else:
-            sink.writer = BehindWriter(_open(stack, paths[name], sink, settings, follow_links))
+            writer = _open(stack, paths[name], sink, settings, follow_links)
+            try:
+                sink.writer = BehindWriter(writer)
+            except BaseException:       # a signal before its thread started: the file is discarded here
+                writer.abandon()
+                raise
             behind.append(sink.writer)
 
 
@@ -289,8 +294,12 @@ def _write_spooled(stack: contextlib.ExitStack, sinks: dict, paths: dict, settin
             continue
         w = _open(stack, paths[name], sink, settings, follow_links)
         step = max(1, BAND_POINTS // W)     # in bands, so the encoder's temporaries stay small
-        for y0, y1, h in sink.spool.bands(H, step):
-            w.write(y0, y1, normalized(h, *sink.range) if options.height_range == "normalized" else h)
+        try:
+            for y0, y1, h in sink.spool.bands(H, step):
+                w.write(y0, y1, normalized(h, *sink.range) if options.height_range == "normalized" else h)
+        except BaseException:   # a failure or a signal: the file is discarded, its writer let go quietly
+            w.abandon()
+            raise
         w.close()
         sink.spool.close()
 
@@ -305,7 +314,11 @@ def _shrink_constant(sinks: dict, paths: dict, settings: BakeSettings) -> None:
             continue
         w = ImageWriter(sink.tmp, paths[name], encoding, sink.channels, 1, 1,
                         {**sink.meta, "matc:shrunk_from": f"{settings.width}x{settings.height}"})
-        w.write(0, 1, np.asarray(value, dtype=settings.dtype).reshape(1, 1, -1))
+        try:
+            w.write(0, 1, np.asarray(value, dtype=settings.dtype).reshape(1, 1, -1))
+        except BaseException:
+            w.abandon()
+            raise
         w.close()
         sink.size = (1, 1)
 
