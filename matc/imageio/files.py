@@ -18,6 +18,7 @@ import numpy as np
 
 from matc.version import __version__
 from matc.diagnostics import MatcError, diag
+from matc.imageio.discard import discard_output
 from matc.display import json_safe
 from matc.srgb import srgb_encode
 from matc.system.atomic import write_error
@@ -269,31 +270,6 @@ def image_spec(encoding: Encoding, channels: tuple, width: int, height: int, met
         spec.attribute("ImageDescription", json.dumps(said, sort_keys=True))
     spec.attribute("DateTime", "")      # OpenImageIO would stamp the time: bakes are deterministic
     return spec
-
-
-def discard_output(out) -> None:
-    """Close an OpenImageIO output whose file is being thrown away, with what
-    its format's library prints of the unfinished file (libpng's "No IDATs
-    written into file", straight to file descriptor 2) kept off standard
-    error: the run says once, at the edge, that nothing was left half-written."""
-    import os
-    import sys
-    try:
-        sys.stderr.flush()
-        saved = os.dup(2)
-    except (OSError, ValueError, AttributeError):      # no standard error to keep clean
-        out.close()
-        return
-    try:
-        quiet = os.open(os.devnull, os.O_WRONLY)
-        try:
-            os.dup2(quiet, 2)
-        finally:
-            os.close(quiet)
-        out.close()
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
 
 
 class ImageWriter:

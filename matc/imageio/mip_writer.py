@@ -164,7 +164,7 @@ class MipWriter:
             raise write_error(self.path, f"cannot finish the texture: {self.out.geterror().strip()}")
 
     def abandon(self):
-        from matc.imageio.files import discard_output
+        from matc.imageio.discard import discard_output
         for level in self.levels:
             level.spool.close()
         discard_output(self.out)

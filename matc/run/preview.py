@@ -59,7 +59,7 @@ import numpy as np
 from matc.version import __version__
 from matc.system.atomic import atomic_path, write_error
 from matc.ir.context import STUDIO_ENVIRONMENT, BakeContext, Environment, LightSource, normalize
-from matc.imageio.files import discard_output
+from matc.imageio.discard import discard_output
 from matc.imageio.tonemap import DisplayTransform
 from matc.diagnostics import MatcError, diag
 from matc.display import display
