@@ -181,7 +181,8 @@ def test_an_image_interrupted_while_its_bands_are_written_leaves_its_earlier_fil
     earlier = b"an earlier image that must survive"
     (tmp_path / what).write_bytes(earlier)
     animate = ["--animate", "0:1", "--frames", "40"] if what.endswith(".gif") else []
-    size = ["--size", "2048"] if command == "preview" else ["--size", "4096", "-q"]
+    # a GIF's file opens once its first frame is made (a frame is written whole): small frames, many of them
+    size = {"a.gif": ["--size", "256"], "p.png": ["--size", "2048"]}.get(what, ["--size", "4096", "-q"])
     proc = cli_support.start(command, MARBLE, "-o", what, *size, "--samples", "16", *animate, cwd=tmp_path)
     deadline = time.monotonic() + HANG
     while not temps(tmp_path):
