@@ -215,11 +215,7 @@ def _signature(f) -> tuple:
     """fragment_key with the links left out (those are compared structurally)."""
     if not isinstance(f, Fragment):
         return ("?", repr(f))
-    masked = {n: None for n in link_fields(f)}
-    if not masked:
-        return fragment_key(f)
-    import dataclasses
-    return fragment_key(dataclasses.replace(f, **masked))
+    return fragment_key(f, with_links=False)
 
 
 _DANGLING = "dangling"
@@ -279,15 +275,27 @@ def _same_in_order(fa: dict, fb: dict) -> bool:
         g = fb[pairs[i]]
         if type(f) is not type(g):
             return False
-        if renumbered and isinstance(f, Fragment):
-            links = {n: pairs.get(getattr(f, n), getattr(f, n)) for n in link_fields(f)
-                     if getattr(f, n) is not None}
-            if any(getattr(f, n) not in fa for n in links):
-                return False        # a dangling link: leave it to the general comparison
-            import dataclasses
-            f = dataclasses.replace(f, **links)
-        if (fragment_key(f) if isinstance(f, Fragment) else repr(f)) != \
-                (fragment_key(g) if isinstance(g, Fragment) else repr(g)):
+        if not isinstance(f, Fragment):
+            if repr(f) != repr(g):
+                return False
+        elif not renumbered:
+            if fragment_key(f) != fragment_key(g):
+                return False
+        elif fragment_key(f, with_links=False) != fragment_key(g, with_links=False) or \
+                not _links_paired(f, g, pairs):
+            return False
+    return True
+
+
+def _links_paired(f: Fragment, g: Fragment, pairs: dict) -> bool:
+    """Whether each link of ``f``, renumbered by ``pairs``, is ``g``'s (both
+    unset alike); a dangling link of ``f`` is left to the general comparison."""
+    for name in link_fields(f):
+        r = getattr(f, name)
+        if r is None:
+            continue                # g's is unset too: fragment_key without links says so
+        to = pairs.get(r)
+        if to is None or to != getattr(g, name):
             return False
     return True
 
