@@ -1,5 +1,5 @@
-"""The pre-commit hooks (.pre-commit-hooks.yaml), end to end: `pre-commit
-try-repo` on this repository from a scratch git repository.
+"""The pre-commit hooks (.pre-commit-hooks.yaml), end to end: `pre-commit run`
+in scratch projects whose .pre-commit-config.yaml names this repository.
 
 pre-commit installs matc (and lark, click, numpy, OpenImageIO) into an
 environment of its own with pip, so this needs the package index: away from
@@ -27,30 +27,55 @@ def _git(*args, cwd):
 
 
 @pytest.fixture(scope="module")
-def pre_commit_home(tmp_path_factory):
-    """One cache of hook environments for the module: the hooks share one."""
+def hooks(tmp_path_factory):
+    """(hook repository, revision, pre-commit home) shared by the module: this
+    checkout's tracked files as they are now (uncommitted edits included, as
+    `pre-commit try-repo` would take them), committed to a scratch repository
+    that a project's .pre-commit-config.yaml names, and one pre-commit store,
+    so matc is installed into a hook environment once, not once a run
+    (try-repo makes a new store every time: ~9 CPU s of pip each)."""
     if shutil.which("git") is None:
         pytest.skip("git is not installed")
     try:
         import pre_commit  # noqa: F401
     except ImportError:
         pytest.skip("pre-commit is not installed (pip install -e '.[test]' installs it)")
-    return tmp_path_factory.mktemp("pre-commit-home")
-
-
-@pytest.fixture
-def scratch(tmp_path):
-    repo = tmp_path / "project"
-    repo.mkdir()
+    base = tmp_path_factory.mktemp("pre-commit")
+    repo = base / "hooks"
+    names = _git("ls-files", "-z", cwd=ROOT).stdout.split("\0")
+    for name in filter(None, names):
+        src = ROOT / name
+        if src.is_file() and not src.is_symlink():
+            (repo / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, repo / name)
     _git("init", "-q", cwd=repo)
-    return repo
+    _git("add", "-A", cwd=repo)
+    _git("-c", "user.name=matc tests", "-c", "user.email=tests@matc.invalid", "commit", "-q", "-m", "hooks",
+         cwd=repo)
+    rev = _git("rev-parse", "HEAD", cwd=repo).stdout.strip()
+    return repo, rev, base / "home"
 
 
-def try_repo(repo: Path, home: Path, *args: str):
+def _project(project: Path, hooks, files: dict[str, str]) -> Path:
+    """A git repository at ``project`` whose .pre-commit-config.yaml names the
+    hooks, with ``files`` staged."""
+    repo, rev, _ = hooks
+    _git("init", "-q", cwd=project)
+    (project / ".pre-commit-config.yaml").write_text(
+        f"repos:\n-   repo: {json.dumps(repo.as_uri())}\n    rev: {rev}\n    hooks:\n"
+        "    -   id: matc-fmt\n    -   id: matc-lint\n")
+    _git("add", ".pre-commit-config.yaml", cwd=project)
+    _stage(project, files)
+    return project
+
+
+def run_hooks(project: Path, hooks, *args: str):
+    """`pre-commit run ARGS` in ``project``, as a project that uses the hooks runs them."""
+    home = hooks[2]
     env = {k: v for k, v in os.environ.items() if not k.startswith(("GIT_", "PRE_COMMIT"))}
     env.update(PRE_COMMIT_HOME=str(home), PRE_COMMIT_COLOR="never", MATC_DEBUG="")
     try:
-        r = subprocess.run([sys.executable, "-m", "pre_commit", "try-repo", str(ROOT), *args], cwd=repo, env=env,
+        r = subprocess.run([sys.executable, "-m", "pre_commit", "run", *args], cwd=project, env=env,
                            capture_output=True, text=True, timeout=1200)
     except subprocess.TimeoutExpired:
         if os.environ.get("CI"):
@@ -75,35 +100,33 @@ def _stage(repo: Path, files: dict[str, str]):
 
 @pytest.mark.network
 @pytest.mark.slow
-def test_hooks_fail_on_findings_and_reformat(scratch, pre_commit_home):
-    _stage(scratch, {"bad.mat": BAD, "ugly.mat": UGLY, "notes.txt": "material x {\n"})
-    status, out = try_repo(scratch, pre_commit_home, "--all-files")
+def test_the_hooks_through_pre_commit_run(hooks, tmp_path_factory):
+    """Three projects, one hook environment (one test, so that pytest-xdist
+    does not install it once a worker): findings fail and fmt reformats;
+    clean files pass; one hook chosen by id runs alone."""
+    def project(files):
+        return _project(tmp_path_factory.mktemp("project"), hooks, files)
+
+    bad = project({"bad.mat": BAD, "ugly.mat": UGLY, "notes.txt": "material x {\n"})
+    status, out = run_hooks(bad, hooks, "--all-files")
     assert status == 1, out
     # matc-lint ran on the .mat files only, and said what is wrong where.
     assert "matc lint" in out and "bad.mat:2:25: error:" in out and "[E104]" in out, out
     assert "notes.txt" not in out
     # matc-fmt rewrote the file it could, as pre-commit shows.
     assert "files were modified by this hook" in out, out
-    assert (scratch / "ugly.mat").read_text() == GOOD
-    assert (scratch / "bad.mat").read_text() == BAD
+    assert (bad / "ugly.mat").read_text() == GOOD
+    assert (bad / "bad.mat").read_text() == BAD
 
-
-@pytest.mark.network
-@pytest.mark.slow
-def test_hooks_pass_on_clean_files(scratch, pre_commit_home):
-    _stage(scratch, {"good.mat": GOOD})
-    status, out = try_repo(scratch, pre_commit_home, "--all-files")
+    good = project({"good.mat": GOOD})
+    status, out = run_hooks(good, hooks, "--all-files")
     assert status == 0, out
     assert out.count("Passed") == 2, out
 
-
-@pytest.mark.network
-@pytest.mark.slow
-def test_one_hook_by_id(scratch, pre_commit_home):
-    _stage(scratch, {"ugly.mat": UGLY})
-    status, out = try_repo(scratch, pre_commit_home, "matc-lint", "--all-files")
+    ugly = project({"ugly.mat": UGLY})
+    status, out = run_hooks(ugly, hooks, "matc-lint", "--all-files")
     assert status == 0, out                    # lint finds nothing wrong with the layout
-    assert "matc fmt" not in out and (scratch / "ugly.mat").read_text() == UGLY
+    assert "matc fmt" not in out and (ugly / "ugly.mat").read_text() == UGLY
 
 
 def test_hooks_file_declares_both_hooks():
