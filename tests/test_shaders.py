@@ -19,7 +19,7 @@ from hypothesis import HealthCheck, given, settings
 
 from cli_support import matc
 from glsl_support import functions_harness
-from shader_support import (SPIRV_MAGIC, assert_hlsl_compiles, assert_msl_parses, assert_spirv_valid,
+from shader_support import (SPIRV_MAGIC, assert_hlsl_compiles, assert_msl_parses,
                             assert_vulkan_glsl_ok, hlsl_entry, need)
 from matc.backends.glsl import emit_glsl
 from matc.backends.shaders import emit_shader, resolve_form
@@ -113,8 +113,8 @@ def test_vulkan_noise_tables_are_indexed_in_place(tmp_path):
 def _check_every_target(program, label="color", side="front", context=None):
     kw = dict(output=label, side=side, context=context)
     for stage in ("fragment", "compute"):
-        res = emit_shader(program, "spirv", stage=stage, **kw)
-        assert_spirv_valid(res.output)
+        res = emit_shader(program, "spirv", stage=stage, **kw)      # spirv-val has accepted it (tools.run)
+        assert res.output[:4] == SPIRV_MAGIC
         hlsl = emit_shader(program, "hlsl", stage=stage, **kw).output.decode()
         assert_hlsl_compiles(hlsl, {"fragment": "frag", "compute": "comp"}[stage])
         assert_msl_parses(emit_shader(program, "msl", stage=stage, **kw).output.decode(), None)
@@ -458,3 +458,24 @@ def test_translations_keep_the_noise_tables_names(tmp_path):
         assert r.returncode == 0, r.stderr
         assert decl in r.stdout and "matc_point_salt" in r.stdout, target
         assert not re.search(r"^(static const int|constant spvUnsafeArray<int, \d+>) _\d+", r.stdout, re.M)
+
+
+def test_hlsl_and_msl_of_one_material_compile_and_validate_its_spirv_once(tmp_path, monkeypatch):
+    """A tool's answer is a function of its arguments and inputs
+    (matc.backends.shaders.tools): emitting SPIR-V, HLSL and MSL of one
+    material runs glslang and spirv-val once each, not once a target."""
+    need("glslangValidator", "spirv-val", "spirv-cross")
+    if sys.platform == "win32":
+        pytest.skip("a shell script stands in for each tool")
+    import shutil
+    bindir, log = tmp_path / "bin", tmp_path / "runs.log"
+    bindir.mkdir()
+    for t in ("glslangValidator", "spirv-val", "spirv-cross"):
+        (bindir / t).write_text(f'#!/bin/sh\necho {t} >> "{log}"\nexec "{shutil.which(t)}" "$@"\n')
+        (bindir / t).chmod(0o755)
+    monkeypatch.setenv("PATH", f"{bindir}{os.pathsep}{os.environ.get('PATH', '')}")
+    program = _program(ROOT / "matc" / "data" / "stdlib_materials" / "checker.mat")
+    outputs = [emit_shader(program, target, stage="fragment").output for target in ("spirv", "hlsl", "msl", "hlsl")]
+    runs = log.read_text().split()
+    assert (runs.count("glslangValidator"), runs.count("spirv-val"), runs.count("spirv-cross")) == (1, 1, 2), runs
+    assert outputs[1] == outputs[3] and outputs[0][:4] == SPIRV_MAGIC

@@ -7,6 +7,8 @@ from __future__ import annotations
 import shutil
 import subprocess
 import tempfile
+import threading
+from collections import OrderedDict
 from pathlib import Path
 
 from matc.diagnostics import MatcError, diag
@@ -19,6 +21,13 @@ NEEDED = {"glsl": (), "glsl-vulkan": (), "spirv": ("glslangValidator", "spirv-va
           "msl": ("glslangValidator", "spirv-val", "spirv-cross"), "wgsl": ()}
 #: a shader the tools take longer than this on is refused, not waited for
 TIMEOUT_S = 300
+#: Runs remembered, by tool, arguments and input bytes: emitting HLSL and MSL of
+#: one material (a Unity and an Apple build, say) compiles and validates the
+#: same SPIR-V, and a tool's answer is a function of what it was given.  Only
+#: successful runs; the oldest goes first.
+_REMEMBERED = 16
+_RUNS: OrderedDict = OrderedDict()
+_RUNS_LOCK = threading.Lock()
 
 
 def _error(msg: str) -> MatcError:
@@ -46,6 +55,20 @@ def run(name: str, target: str, args: list, inputs: dict, output: str = "") -> b
     (file name -> bytes); the bytes of ``output`` there ("" : its standard
     output).  A tool that fails is an error quoting its first lines."""
     exe = find(name, target)
+    key = (exe, tuple(args), tuple(sorted(inputs.items())), output)
+    with _RUNS_LOCK:
+        if key in _RUNS:
+            _RUNS.move_to_end(key)
+            return _RUNS[key]
+    got = _run(exe, name, target, args, inputs, output)
+    with _RUNS_LOCK:
+        _RUNS[key] = got
+        while len(_RUNS) > _REMEMBERED:
+            _RUNS.popitem(last=False)
+    return got
+
+
+def _run(exe: str, name: str, target: str, args: list, inputs: dict, output: str) -> bytes:
     with tempfile.TemporaryDirectory(prefix="matc-shader-") as d:
         for fname, data in inputs.items():
             (Path(d) / fname).write_bytes(data)
