@@ -118,11 +118,12 @@ def test_deep_construct_through_every_command(tmp_path, construct, command):
 def test_past_max_nesting_is_e109_at_the_token(tmp_path, construct):
     src = tmp_path / "deeper.mat"
     src.write_text(CONSTRUCTS[construct](MAX_NESTING + 5), encoding="utf-8")
-    for args in (["lint", "-f", "json", src], ["compile", src, "-o", tmp_path / "o.bin"], ["fmt", "--check", src]):
-        r = matc(*args)
+    runs = [matc(*args) for args in (["lint", "-f", "json", src], ["compile", src, "-o", tmp_path / "o.bin"],
+                                     ["fmt", "--check", src])]
+    for r in runs:
         assert r.returncode == 1, text(r)[-500:]
         assert "E109" in text(r) and "internal error" not in text(r)
-    diags = json.loads(matc("lint", "-f", "json", src).stdout)["diagnostics"]
+    diags = json.loads(runs[0].stdout)["diagnostics"]       # the lint's report (each 100,000-deep run ~2 CPU s)
     assert [d["code"] for d in diags] == ["E109"]
     assert diags[0]["location"]["line"] == 3 and diags[0]["location"]["column"] > MAX_NESTING
 
