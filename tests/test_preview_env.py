@@ -254,14 +254,17 @@ def write_big_exr(path, width, height):
 
 @pytest.mark.slow
 def test_an_environment_above_the_limit_is_refused_before_its_pixels_are_read(tmp_path):
-    # a 0.8 MB EXR of 16384 x 8192: its irradiance took 16 GiB, "internal error: MemoryError" under 2 GiB
+    # a 0.8 MB EXR of 16384 x 8192: its irradiance took 16 GiB, "internal error: MemoryError" under 2 GiB;
+    # one row past the limit is refused the same way (and is a quarter of the texels to write here)
     from matc.limits import MAX_ENVIRONMENT_TEXELS
-    env = write_big_exr(tmp_path / "big.exr", 16384, 8192)
+    width = 8192
+    height = MAX_ENVIRONMENT_TEXELS // width + 1
+    env = write_big_exr(tmp_path / "big.exr", width, height)
     out = tmp_path / "p.png"
     r = run_subprocess(["preview", str(STDLIB / "glass.mat"), "-o", str(out), "--size", "8", "--samples", "1",
                         "--environment", f"image:{env}"], memory_bytes=2 << 30, timeout=120)
     err = r.err.decode()
-    assert r.status == 2 and "[E703]" in err and "16384x8192" in err and str(MAX_ENVIRONMENT_TEXELS) in err, err
+    assert r.status == 2 and "[E703]" in err and f"{width}x{height}" in err and str(MAX_ENVIRONMENT_TEXELS) in err, err
     assert not out.exists()
 
 
