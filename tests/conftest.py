@@ -29,6 +29,16 @@ if os.environ.get("MATC_CACHE_DIR", _CACHE) == os.environ.get("MATC_TEST_CACHE_D
 def pytest_sessionfinish(session, exitstatus):
     shutil.rmtree(_CACHE, ignore_errors=True)
 
+
+def pytest_collection_modifyitems(session, config, items):
+    """The files that hold a test marked slow first, each file's tests
+    together and in their order (so a fixture of a file's scope is made
+    once): run on pytest-xdist's workers, a test of 10-40 s that came last
+    kept one worker busy while the others had nothing left; the short ones
+    now fill the end."""
+    slow = {item.path for item in items if item.get_closest_marker("slow") is not None}
+    items[:] = sorted(items, key=lambda item: item.path not in slow)
+
 # A background job of a non-interactive shell (`nohup pytest ... &`) starts
 # with SIGINT (and, under nohup, SIGHUP) ignored, and a process a test starts
 # inherits that, so the tests that interrupt a run would see it ignore the
