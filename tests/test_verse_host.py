@@ -228,6 +228,9 @@ def test_the_stdlib_arrives_bit_for_bit_as_matc_encodes_it(verse_host, stdlib_pr
         assert verse_host.fragment_commands(nid) == sorted(commands, key=lambda b: b[5:7])
 
 
+SLOT_STEP = 32          # the slots the host's (and the reference server's) table grows by
+
+
 def _synthetic(nid: int, count: int) -> list[bytes]:
     """An output and a chain of blenders over colors: ``count`` fragments of several types."""
     out = [codec.fragment_command(nid, 0, OUTPUT, codec.write_fragment(OUTPUT, {"label": "color", "front": 1,
@@ -252,13 +255,21 @@ def test_through_the_lossy_proxy_a_material_converges(verse_host):
             watcher.subscribe(nid)
             assert verse_host.wait_until(lambda h: h.subscribers(nid) == 1)
             commands = _synthetic(nid, 300)
-            for command in commands:          # one command a datagram: many datagrams to lose
+            for i, command in enumerate(commands):      # one command a datagram: many datagrams to lose
+                if i and i % SLOT_STEP == 0:
+                    # The slot rule (host.py): an id more than 32 past the table lands in another
+                    # slot, so id f goes only once ids below f - 32 are acknowledged.  Sent in one
+                    # burst, a loaded machine's kernel dropped 20-44 datagrams in a row at the
+                    # proxy's socket (its thread waited for a core): 8-11 ids renumbered, and the
+                    # watcher stuck at 289-292 of 300 (1 run in 3 with 3 CPU hogs).
+                    assert c.wait(MiniClient.settled, 60)
                 c.send(command)
             assert c.wait(MiniClient.settled, 60)
             assert watcher.wait(lambda w: len(w.frags[nid]) == len(commands), 60)
             c.subscribe(nid)
             assert c.wait(lambda c: len(c.frags[nid]) == len(commands), 60)
             assert c.frags[nid] == watcher.frags[nid]
+    assert verse_host.stats["renumbered"] == 0 and verse_host.stats["reference_overflow"] == 0
     assert verse_host.fragment_commands(nid) == commands
     assert proxy.stats["up_dropped"] > 10 and proxy.stats["down_dropped"] > 0 and proxy.stats["up_duplicated"] > 0
     assert proxy.stats["up_reordered"] > 0
