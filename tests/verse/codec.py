@@ -8,6 +8,7 @@ against.  Stdlib only.
 """
 from __future__ import annotations
 
+import functools
 import os
 import random
 import struct
@@ -127,10 +128,23 @@ def xor_stream(datagram: bytes, key: bytes) -> bytes:
     if n <= 0:
         return bytes(datagram)
     start = (4 + key[pid % KEY_BYTES]) % KEY_BYTES
-    stream = (key[start:] + key[:start]) * (n // KEY_BYTES + 1)
+    if n <= _STREAM_BYTES:
+        stream = _stream_number(key, start) >> ((_STREAM_BYTES - n) << 3)     # its first n bytes
+    else:
+        stream = int.from_bytes(((key[start:] + key[:start]) * (n // KEY_BYTES + 1))[:n], "big")
     # one big-integer XOR instead of a Python loop over the bytes
-    body = int.from_bytes(datagram[4:], "big") ^ int.from_bytes(stream[:n], "big")
+    body = int.from_bytes(datagram[4:], "big") ^ stream
     return bytes(datagram[:4]) + body.to_bytes(n, "big")
+
+
+_STREAM_BYTES = 1536
+
+
+@functools.lru_cache(maxsize=256)
+def _stream_number(key: bytes, start: int) -> int:
+    """The key stream from ``start`` as one number, made once per key and
+    start, not per datagram (the host's CPU counts in bench_verse)."""
+    return int.from_bytes(((key[start:] + key[:start]) * (_STREAM_BYTES // KEY_BYTES))[:_STREAM_BYTES], "big")
 
 
 def login_block(name: str, password: str, rng=None) -> bytes:

@@ -56,10 +56,12 @@ API: tests/verse/README.md.
 from __future__ import annotations
 
 import collections
+import functools
 import itertools
 import operator
 import select
 import socket
+import struct
 import threading
 import time
 from dataclasses import dataclass, field
@@ -690,6 +692,9 @@ class VerseHost:
         re-packing changes nothing), an id inside the table or the 32 slots it
         grows by.  Where the run ends: the next command goes the general way
         (_command), as does the first that is none of these."""
+        run = self._uniform_run(plain, pos)
+        if run:
+            return run
         end, node, relays = len(plain), None, []
         head, sizes, frag_type = codec.FRAGMENT_HEAD, codec.FIXED_SIZES, Fragment
         while pos + 8 <= end and plain[pos] == codec.M_FRAGMENT:
@@ -717,6 +722,39 @@ class VerseHost:
             for addr in list(node.subscribers):
                 self._queue_many(self._sessions.get(addr), relays)
         return pos
+
+    def _uniform_run(self, plain: bytes, pos: int) -> int:
+        """_fragment_run of a datagram whose rest is m_fragment_creates of one
+        node and one fixed-size type for consecutive ids (what a push sends),
+        unpacked by one struct call and stored by slices: where it ends, or 0
+        where the rest is not such a run (the loop reads it).  The test host's
+        CPU shares the machine with the client it measures (bench_verse)."""
+        end = len(plain)
+        if pos + 8 > end:
+            return 0
+        nid, fid, ftype = codec.FRAGMENT_HEAD.unpack_from(plain, pos + 1)
+        size = codec.FIXED_SIZES.get(ftype)
+        node = self._nodes.get(nid)
+        if size is None or node is None or node.type != codec.MATERIAL:
+            return 0
+        count, odd = divmod(end - pos, 8 + size)
+        frags = node.frags
+        if odd or count < 2 or fid >= len(frags) + 32 or fid + count > 0xFFFF:
+            return 0
+        fields = _run_struct(size, count).unpack_from(plain, pos)
+        # consecutive ids from one below the table's growth: none is renumbered or overflows
+        if (fields[0::5].count(codec.M_FRAGMENT) != count or fields[1::5].count(nid) != count
+                or fields[3::5].count(ftype) != count or fields[2::5] != tuple(range(fid, fid + count))):
+            return 0
+        while fid + count > len(frags):
+            frags.extend([None] * 32)
+        frags[fid:fid + count] = map(Fragment, itertools.repeat(ftype, count), fields[4::5])
+        stride = 8 + size
+        relays = list(map(plain.__getitem__, map(slice, range(pos, end, stride), range(pos + stride, end + 1, stride))))
+        self.received["m_fragment_create"] += count
+        for addr in list(node.subscribers):
+            self._queue_many(self._sessions.get(addr), relays)
+        return end
 
     def _fragment_destroy(self, nid: int, frag_id: int) -> None:
         node = self._nodes.get(nid)
@@ -753,8 +791,12 @@ class VerseHost:
         if entry is not None:
             s.rto = self.resend_after
             s.unacked_bytes -= entry[2]
-            latest = s.latest
-            for item in entry[1]:
+            latest, items = s.latest, entry[1]
+            addresses = list(map(_ADDRESS, items))
+            if list(map(latest.get, addresses)) == list(map(_SEQ, items)):
+                list(map(latest.__delitem__, addresses))     # none stale (a push's): in whole-list steps
+                return
+            for item in items:
                 if latest.get(item[3]) == item[0]:      # not stale (_stale, inline: once per command)
                     del latest[item[3]]
 
@@ -782,6 +824,8 @@ class VerseHost:
             body, items = bytearray(), []
             queue, latest = s.queue, s.latest
             while queue and s.unacked_bytes < WINDOW_BYTES:
+                if _take_batch(queue, latest, body, items, limit):
+                    continue
                 item = queue[0]
                 seq, command, alone, address = item
                 if latest.get(address) != seq:          # stale (_stale, inline: once per command)
@@ -827,6 +871,36 @@ class VerseHost:
             size = sum(map(len, map(operator.itemgetter(1), items)))
             s.unacked[pid] = (now, items, size)
             s.unacked_bytes += size
+
+
+_SEQ, _COMMAND, _ALONE, _ADDRESS = (operator.itemgetter(i) for i in range(4))
+
+
+def _take_batch(queue, latest, body: bytearray, items: list, limit: int) -> bool:
+    """Move the queue items that the per-item loop of _flush would take next
+    into ``body`` and ``items`` at once, where they are a datagram's worth of
+    current, not-alone commands as long as the first (a push's relays): the
+    same datagram, in whole-list steps.  False: nothing taken (the loop looks)."""
+    room = limit - len(body)
+    n = room // max(len(queue[0][1]), 1)
+    if n < 2:
+        return False
+    batch = list(itertools.islice(queue, n))
+    commands = list(map(_COMMAND, batch))
+    if (sum(map(len, commands)) > room or any(map(_ALONE, batch))
+            or list(map(latest.get, map(_ADDRESS, batch))) != list(map(_SEQ, batch))):
+        return False
+    for _ in batch:
+        queue.popleft()
+    body += b"".join(commands)
+    items += batch
+    return True
+
+
+@functools.lru_cache(maxsize=64)
+def _run_struct(size: int, count: int) -> struct.Struct:
+    """``count`` m_fragment_creates of a ``size``-byte body: command byte, node, id, type, body each."""
+    return struct.Struct(">" + f"BIHB{size}s" * count)
 
 
 def _next_id(pid: int) -> int:
