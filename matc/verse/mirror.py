@@ -153,7 +153,7 @@ _FIRST, _SECOND = operator.itemgetter(0), operator.itemgetter(1)
 
 def _echoed_run(nodes: dict, data: bytes, at: int) -> tuple[Optional[MaterialNode], int]:
     """(node, how many) where the rest of ``data`` from ``at`` is exactly the
-    echoes of one create in flight each for consecutive ids of one node (a
+    echoes of the oldest create in flight of each of consecutive ids of one node (a
     push's echoes nearly always are: the test host keeps the order, the
     reference server's hash-bucket queue did for 97 of 100 here), stored in
     whole-list steps; (None, 0) where it is not, and nothing is stored: the
@@ -178,15 +178,21 @@ def _echoed_run(nodes: dict, data: bytes, at: int) -> tuple[Optional[MaterialNod
     if not last or last[0][0] is None or not data.startswith(last[0][0], end - size):
         return None, 0
     fids = range(fid, fid + count)
-    sents = list(map(ours.get, fids))
-    if None in sents or set(map(len, sents)) != {1}:
+    try:
+        # each id's records in flight, the first of each, its bytes: a missing id (KeyError), one
+        # with none in flight (IndexError) or a destroy's (TypeError in the join) is not such a run
+        sents = list(map(ours.__getitem__, fids))
+        pairs = list(map(_FIRST, sents))
+        raws = list(map(_FIRST, pairs))
+        if data[at:] != b"".join(raws):
+            return None, 0
+    except (KeyError, IndexError, TypeError):
         return None, 0
-    pairs = list(map(_FIRST, sents))
-    raws, frags = list(map(_FIRST, pairs)), list(map(_SECOND, pairs))
-    if any(map(operator.is_, frags, itertools.repeat(None))) or data[at:] != b"".join(raws):
+    frags = list(map(_SECOND, pairs))
+    if any(map(operator.is_, frags, itertools.repeat(None))):
         return None, 0
-    # what the loop of _take_echoes does for each, for all of them
-    list(map(list.clear, sents))
+    # what _store does for an echo of the oldest create in flight (del sent[:1]), for all of them
+    list(map(operator.delitem, sents, itertools.repeat(0)))
     node.slots.update(zip(fids, raws))
     node.fragments.update(zip(fids, frags))
     node.high = max(node.high, fids[-1])

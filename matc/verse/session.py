@@ -278,7 +278,7 @@ class Session(Mirror):
         ours = node.ours
         if not destroys and not any(map(ours.get, fids)) and len(set(fids)) == len(fids):
             # one (command, fragment) each, set in one update
-            ours.update(zip(fids, [[pair] for pair in zip(commands, fragments)]))
+            ours.update(zip(fids, map(list, zip(zip(commands, fragments)))))     # [(command, fragment)] each
         else:
             for frag_id, command, fragment in zip(fids, commands, fragments):
                 record = (None if command[7] > 15 else command, fragment)     # type > 15: a destroy
