@@ -57,6 +57,7 @@ from __future__ import annotations
 
 import collections
 import functools
+import gc
 import itertools
 import operator
 import select
@@ -972,6 +973,12 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=None, help="stop after this long (default: at Ctrl-C)")
     args = ap.parse_args(argv)
     accounts = dict(a.split(":", 1) for a in args.account) or None
+    # A process of its own (bench_verse's server) holds every fragment pushed to it, and at the
+    # collector's default thresholds its passes walked them all again and again, on the cores the
+    # measured client shares; it makes no reference cycles worth collecting often (as matc's own
+    # processes, matc.system.collector).
+    gc.freeze()
+    gc.set_threshold(50_000, 20, 10)
     host = VerseHost(args.port, accounts=accounts, mode=args.mode).start()
     print(f"verse test host on {host.server}", flush=True)
     try:
