@@ -225,6 +225,26 @@ def test_a_newer_command_to_an_address_replaces_the_queued_one_and_the_one_to_re
         t.sock.close()
 
 
+def test_a_run_queued_after_the_last_replacement_goes_unlooked_and_a_repeat_within_one_run_is_dropped():
+    def view(fid, kind=5):
+        return b"\x44\x00\x00\x00\x01" + fid.to_bytes(2, "big") + bytes((kind,))
+    s, t, sent = _offline_session()
+    try:
+        t.send_many([view(1), view(2), view(1, 6)])     # view(1) twice in one run: the later wins
+        t.flush()
+        assert crypto.xor_body(sent[0], t.key)[4:] == view(2) + view(1, 6)
+        replaced_at = t._replaced_at
+        assert replaced_at == 3
+        t.send_many([view(3), view(4)])                 # new addresses: no replacement is recorded
+        assert t._replaced_at == replaced_at
+        t.send(view(3, 7))                              # replaces view(3), queued before it
+        del sent[:]
+        t.flush()
+        assert crypto.xor_body(sent[0], t.key)[4:] == view(4) + view(3, 7)
+    finally:
+        t.sock.close()
+
+
 def test_the_waits_for_silence_follow_the_shortest_round_trip_from_the_first_ack():
     from matc.verse import session as S
     s, t, sent = _offline_session()

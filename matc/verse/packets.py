@@ -64,6 +64,9 @@ class Packets:
         self.queue: deque = deque()
         self.generation: dict = {}
         self._gen = 0
+        # the last generation of the newest send_many that queued an address queued before (or
+        # twice): a command of a later generation has not been replaced, and needs no look-up
+        self._replaced_at = 0
         self.unacked: dict[int, _Sent] = {}
         self.unacked_bytes = 0
         self.acks: deque = deque()          # [packet id, times left to send, may wait]
@@ -86,16 +89,22 @@ class Packets:
         if max(map(len, commands)) > MAX_COMMAND:
             raise ValueError("command too long for a datagram")
         fragment, address = codec.CMD_FRAGMENT_CREATE, codec.address
-        if all(map(fragment.__eq__, map(_FIRST_BYTE, commands))):
+        every = all(map(fragment.__eq__, map(_FIRST_BYTE, commands)))
+        if every:
             addrs = list(map(_HEAD, commands))          # a fragment command's address: its first 7 bytes
         else:
             addrs = [c[:7] if c[0] == fragment else address(c) for c in commands]
         gens = range(self._gen + 1, self._gen + 1 + len(commands))
         self._gen += len(commands)
-        if None in addrs:       # a command every copy of which counts (node_create of a new node)
+        known = len(self.generation)        # it never shrinks: it grows by each address new to it
+        if not every and None in addrs:     # a command every copy of which counts (node_create of a new node)
             self.generation.update((a, g) for a, g in zip(addrs, gens) if a is not None)
+            fresh = len(addrs) - addrs.count(None)
         else:
             self.generation.update(zip(addrs, gens))    # a later command to an address wins, as it should
+            fresh = len(addrs)
+        if len(self.generation) - known != fresh:
+            self._replaced_at = self._gen
         self.queue.append([addrs, gens, commands, 0])
 
     @property
@@ -120,9 +129,10 @@ class Packets:
     def _current(self, addr, gen) -> bool:
         return addr is None or self.generation.get(addr) == gen
 
-    def _numbered(self, body: bytes, carried: list, now: float) -> bytes:
+    def _numbered(self, body: bytes, carried: list, now: float, size: Optional[int] = None) -> bytes:
         """The next datagram (before the XOR) of ``body``, its commands
-        ``carried`` kept until it is ACKed."""
+        ``carried`` (``size`` bytes of them, where the caller knows) kept
+        until it is ACKed."""
         if not body:
             # Never an empty datagram (receivers drop those as runts and the id
             # looks lost): repeat the ACK of the last datagram received.
@@ -130,7 +140,8 @@ class Packets:
         pid = self.out_id
         self.out_id = (self.out_id + 1) & 0xFFFFFFFF or 1
         if carried:
-            size = sum(map(len, chain.from_iterable(map(_COMMANDS, carried))))
+            if size is None:
+                size = sum(map(len, chain.from_iterable(map(_COMMANDS, carried))))
             self.unacked[pid] = _Sent(now, carried, size)
             self.unacked_bytes += size
             self.stats.command_bytes_out += size
@@ -144,7 +155,8 @@ class Packets:
 
         A datagram's worth of a run is looked at as one batch (its sizes
         summed by accumulate, its cut found by bisect, its generations
-        compared by map) and taken by slicing the run's lists: no Python step
+        compared by map, or not at all where no address was queued again
+        after its commands were) and taken by slicing the run's lists: no Python step
         per command, and no item per command in the queue; the per-command
         loop is only for a batch with a replaced command in it."""
         queue, carried = self.queue, []
@@ -166,7 +178,8 @@ class Packets:
                 run[3] = pos + k
             else:
                 queue.popleft()
-            if all(map(_same, map(generation, a), g)) or None in a and self._all_current(a, g):
+            if (g[0] > self._replaced_at or all(map(_same, map(generation, a), g))
+                    or None in a and self._all_current(a, g)):
                 carried.append((a, g, batch[:k] if k < len(batch) else batch))
                 room -= sizes[k - 1]
                 window -= sizes[k - 1]

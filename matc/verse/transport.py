@@ -16,6 +16,7 @@ from __future__ import annotations
 import select
 import socket
 import time
+from typing import Optional
 
 from matc.diagnostics import Diagnostic, MatcError, diag
 from matc.verse import codec, crypto
@@ -140,8 +141,9 @@ class Transport(Packets):
                 return
             body = bytearray()
             self._control_into(body, now)
+            control = len(body)
             carried = self._fill(body)
-            self._datagram(bytes(body), carried, now)
+            self._datagram(bytes(body), carried, now, len(body) - control)     # what _fill added: its commands
             if not carried:
                 return
             if not self.queue:
@@ -150,8 +152,8 @@ class Transport(Packets):
                 self._datagram(b"", [], now)
                 return
 
-    def _datagram(self, body: bytes, carried: list, now: float) -> None:
-        self.send_raw(crypto.xor_body(self._numbered(body, carried, now), self.key))
+    def _datagram(self, body: bytes, carried: list, now: float, size: Optional[int] = None) -> None:
+        self.send_raw(crypto.xor_body(self._numbered(body, carried, now, size), self.key))
 
     def pump(self, wait: float = 0.0, wake=None) -> list:
         """Send what is due, wait up to ``wait`` s for datagrams (or ``wake``
