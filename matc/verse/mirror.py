@@ -30,7 +30,7 @@ class MaterialNode:
     fragments: dict = field(default_factory=dict)     # frag id -> Fragment
     ours: dict = field(default_factory=dict)          # frag id -> [(bytes or None, Fragment)] sent, not yet echoed
     foreign: list = field(default_factory=list)       # [(frag id, bytes or None)] others' changes
-    expect: dict = field(default_factory=dict)        # frag id -> (bytes, Fragment) of the layout pushed
+    expect: object = field(default_factory=dict)      # .get(frag id) -> (bytes, Fragment) of the layout pushed
     changed_at: float = 0.0
     high: int = -1                                    # the highest fragment id the server has echoed
 
@@ -38,6 +38,19 @@ class MaterialNode:
         """What the server's table holds at least (a lower bound from the
         echoes: its table grows 32 slots at a time and never shrinks)."""
         return -(-(self.high + 1) // TABLE_STEP) * TABLE_STEP
+
+
+@dataclass(frozen=True)
+class Expected:
+    """A pushed layout's (bytes, Fragment) by fragment id, read from its own
+    two tables when asked (an echo that is none of the creates in flight),
+    not copied into a third at every push (65,000 pairs for a big one)."""
+    slots: dict
+    fragments: dict
+
+    def get(self, fid: int):
+        raw = self.slots.get(fid)
+        return None if raw is None else (raw, self.fragments[fid])
 
 
 class Mirror:

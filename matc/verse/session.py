@@ -6,6 +6,7 @@ what to send; this module sends it and waits for the server to agree.
 """
 from __future__ import annotations
 
+import operator
 import time
 from typing import Callable, Optional
 
@@ -276,7 +277,8 @@ class Session(Mirror):
             return
         node.fresh = False
         ours = node.ours
-        if not destroys and not any(map(ours.get, fids)) and len(set(fids)) == len(fids):
+        if (not destroys and not any(map(ours.get, fids))
+                and (all(map(operator.lt, fids, fids[1:])) or len(set(fids)) == len(fids))):    # no id twice
             # one (command, fragment) each, set in one update
             ours.update(zip(fids, map(list, zip(zip(commands, fragments)))))     # [(command, fragment)] each
         else:

@@ -18,7 +18,7 @@ from typing import Optional
 
 from matc.backends.wire import NO_LINK, fragment_create, ordered_fragments
 from matc.ir.fragments import Material
-from matc.verse.mirror import TABLE_STEP, MaterialNode
+from matc.verse.mirror import TABLE_STEP, Expected, MaterialNode
 from matc.verse.session import Session
 from matc.verse.transport import fail
 
@@ -114,9 +114,7 @@ def push_all(session: Session, work: list, *, verify: bool = True, limit: Option
     todo = list(work)
     done_at = {}
     for node, layout in work:
-        # (bytes, Fragment) by id, made by zip and map (65,000 fragments: no loop in Python)
-        node.expect = dict(zip(layout.slots, zip(layout.slots.values(), map(layout.fragments.__getitem__,
-                                                                               layout.slots))))
+        node.expect = Expected(layout.slots, layout.fragments)
     while todo and rounds < MAX_ROUNDS:
         rounds += 1
         for node, layout in todo:
