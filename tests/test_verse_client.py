@@ -138,6 +138,20 @@ def test_a_first_data_datagram_of_id_3_is_no_loss_but_a_later_gap_is():
         t.sock.close()
 
 
+def test_ids_that_leap_ahead_again_and_again_keep_at_most_max_naks_gaps_asked_for():
+    from matc.verse.transport import Transport
+    t = Transport("127.0.0.1", 9, timeout=1)
+    try:
+        t.key = bytes(64)
+        pid = 2
+        for _ in range(20):                 # a hostile server: each datagram 4,000 ids past the last
+            pid += 4000
+            t._receive(pid.to_bytes(4, "big") + codec.node_subscribe(5))
+        assert t.in_expected == pid + 1 and 0 < len(t.naks) <= packets.MAX_NAKS
+    finally:
+        t.sock.close()
+
+
 def _offline_session():
     """A Session over a Transport that sends nowhere: (session, transport, datagrams it sent)."""
     from matc.verse.session import Session

@@ -22,6 +22,7 @@ WINDOW_BYTES = 100_000      # unacknowledged command bytes in flight, as the ref
 RESEND_AFTER = 0.6          # s without an ACK (at least; 6 round trips) before a datagram's commands go again
 LOSSY_FOR = 1.0             # s after the last gap, NAK or timed-out datagram that the path still counts as lossy
 ACK_REPEATS = 3
+MAX_NAKS = 4096             # gaps asked for at once: a server whose ids leap ahead is not followed without bound
 MAX_COMMAND = MAX_DATAGRAM - 4 - 15         # room left for the packet id and three ACKs
 U32 = struct.Struct(">I")
 _SMALLEST = 8               # a fragment destroy's bytes; a shorter command is looked at in a second batch
@@ -234,7 +235,9 @@ class Packets:
         """Datagram ``pid`` arrived (newer than any before): NAK the ids it skipped."""
         first = not self.seen_data
         self.seen_data = True
-        for missing in range(self.in_expected, pid):
+        # each datagram may leap 4,096 ids ahead (transport): the NAKs kept stay below MAX_NAKS, the
+        # highest ids skipped going unasked (a gap that large is no loss to mend but a hostile server)
+        for missing in range(self.in_expected, min(pid, self.in_expected + max(MAX_NAKS - len(self.naks), 0))):
             # The reference server's first data datagram is id 3, not 2: a
             # NAK for an id never sent is ignored, so ask once, but it is no
             # loss (asked three times, 0.15 s apart, it held every first wait
