@@ -259,6 +259,24 @@ def test_a_run_queued_after_the_last_replacement_goes_unlooked_and_a_repeat_with
         t.sock.close()
 
 
+def test_an_acked_command_leaves_the_generation_table_and_one_still_queued_keeps_its_place():
+    def view(fid, kind=5):
+        return b"\x44\x00\x00\x00\x01" + fid.to_bytes(2, "big") + bytes((kind,))
+    s, t, sent = _offline_session()
+    try:
+        t.send_many([view(1), view(2)])
+        t.flush()
+        t.send(view(2, 6))                  # queued again while view(2) is in flight
+        pid = int.from_bytes(sent[0][:4], "big")
+        t._receive(crypto.xor_body((2).to_bytes(4, "big") + codec.ack(pid), t.key))
+        assert set(t.generation) == {view(2)[:7]}       # view(1) is done; the newer view(2) is queued
+        del sent[:]
+        t.flush()
+        assert crypto.xor_body(sent[0], t.key)[4:].endswith(view(2, 6))
+    finally:
+        t.sock.close()
+
+
 def test_the_waits_for_silence_follow_the_shortest_round_trip_from_the_first_ack():
     from matc.verse import session as S
     s, t, sent = _offline_session()

@@ -193,6 +193,20 @@ class Packets:
             body += b"".join(c)
         return carried
 
+    def _forget(self, runs: list) -> None:
+        """The generations of ACKed commands dropped (those still the newest
+        of their address): the table holds what is queued or in flight, not
+        every address a session ever sent (a push's 65,000), so a later push
+        fills a small table, not a growing one."""
+        generation = self.generation
+        for a, g, _ in runs:
+            if g[0] > self._replaced_at and None not in a:
+                list(map(generation.__delitem__, a))      # none replaced since: each is its address's newest
+            else:
+                for addr, gen in zip(a, g):
+                    if addr is not None and generation.get(addr) == gen:
+                        del generation[addr]
+
     def _all_current(self, addrs, gens) -> bool:
         return all(map(self._current, addrs, gens))
 
@@ -260,6 +274,7 @@ class Packets:
                 sent = self.unacked.pop(ev.packet_id, None)
                 if sent is not None:
                     self.unacked_bytes -= sent.size
+                    self._forget(sent.commands)
                     # the first measure replaces the guess (smoothing from it would
                     # take dozens of ACKs, and every wait for silence is 4 round trips)
                     self.rtt = 0.875 * self.rtt + 0.125 * (now - sent.at) if self.rtt_measured else now - sent.at
