@@ -117,8 +117,14 @@ def test_foreign_echo_is_told_from_our_own(tmp_path):
     for raw in (ours, b"\x44\x00\x00\x00\x01\x00\x03\x05"):
         got = codec.read_body(b"\0\0\0\x09" + raw)[0][0]
         s._fragment(got)
-    assert node.foreign == [(3, b"\x44\x00\x00\x00\x01\x00\x03\x05")]
+    assert node.foreign == {3: b"\x44\x00\x00\x00\x01\x00\x03\x05"}
     assert set(node.slots) == {2, 3}
+    # another client changing one id again and again: one entry, the latest; and no progress of ours
+    echoed = node.changed_at
+    for k in range(50):             # destroyed and made a view again, by turns
+        s._fragment(codec.read_body(b"\0\0\0\x09" + b"\x44\x00\x00\x00\x01\x00\x03" + bytes((5 if k % 2 else 0xFF,)))[0][0])
+    assert node.foreign == {3: b"\x44\x00\x00\x00\x01\x00\x03\x05"}
+    assert node.changed_at == echoed > 0
 
 
 def test_a_first_data_datagram_of_id_3_is_no_loss_but_a_later_gap_is():
@@ -192,9 +198,9 @@ def test_a_datagram_that_is_not_exactly_our_echoes_is_read_command_by_command():
     m = sync.place(_big(60), 1, {})
     ids = sorted(m.slots)[:10]
     theirs = m.slots[ids[5]][:-1] + b"\x01"                  # another client's blue for id 6
-    for body, taken, foreign in ((b"".join(m.slots[f] for f in ids)[:-3], 9, []),
+    for body, taken, foreign in ((b"".join(m.slots[f] for f in ids)[:-3], 9, {}),
                                  (b"".join(theirs if f == ids[5] else m.slots[f] for f in ids), 5,
-                                  [(ids[5], theirs)])):
+                                  {ids[5]: theirs})):
         s, t, _ = _offline_session()
         try:
             node = s.nodes[1] = MaterialNode(1, 1, "big", subscribed=True)

@@ -129,7 +129,7 @@ class _Watcher:
         for name, node in self.nodes.items():
             if not node.foreign:
                 continue
-            changed = sorted({fid for fid, _ in node.foreign})
+            changed = sorted(node.foreign)
             node.foreign.clear()
             layout = self.layouts[name]
             if self.force:

@@ -29,9 +29,9 @@ class MaterialNode:
     slots: dict = field(default_factory=dict)         # frag id -> the command's bytes, as received
     fragments: dict = field(default_factory=dict)     # frag id -> Fragment
     ours: dict = field(default_factory=dict)          # frag id -> [(bytes or None, Fragment)] sent, not yet echoed
-    foreign: list = field(default_factory=list)       # [(frag id, bytes or None)] others' changes
+    foreign: dict = field(default_factory=dict)       # frag id -> bytes or None: others' latest changes
     expect: object = field(default_factory=dict)      # .get(frag id) -> (bytes, Fragment) of the layout pushed
-    changed_at: float = 0.0
+    changed_at: float = 0.0                          # when an echo of ours last arrived
     high: int = -1                                    # the highest fragment id the server has echoed
 
     def table_size(self) -> int:
@@ -149,14 +149,16 @@ class Mirror:
             node.fragments[fid] = fragment
             if fid > node.high:
                 node.high = fid
-        node.changed_at = time.monotonic()
         sent = node.ours.get(fid)
         for i, (cmd, _) in enumerate(sent or ()):
             if cmd == raw:
                 del sent[:i + 1]        # ours, and what we sent before it
+                # only our echoes are a push's progress: a server (or client) that keeps changing
+                # the node held sync._settle's wait for ever, and the list of changes grew with it
+                node.changed_at = time.monotonic()
                 break
         else:
-            node.foreign.append((fid, raw))
+            node.foreign[fid] = raw     # one entry an id, however often it changes
         if self.on_fragment is not None:
             self.on_fragment(node, fid, raw)
 

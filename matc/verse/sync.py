@@ -182,7 +182,9 @@ def _in_place_below(node: MaterialNode) -> int:
 def _settle(session: Session, work: list, limit: float) -> None:
     """Pump until every echo matches and the server is quiet, or the server
     has been quiet a while with nothing left to send (what is still missing
-    goes in the next round), or nothing has changed for ``limit`` s."""
+    goes in the next round), or no echo of ours has come for ``limit`` s (another
+    client's changes are no progress: a node changed again and again held
+    the wait for ever)."""
     last = time.monotonic()
     seen = [n.changed_at for n, _ in work]
     while True:
