@@ -635,21 +635,22 @@ def test_watch_refills_a_restarted_server_and_force_reasserts(verse_host, tmp_pa
 
 
 @pytest.mark.slow
-def test_an_interrupted_push_sends_connect_terminate(verse_host):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_an_interrupted_push_sends_connect_terminate(verse_host, sig):
     env = {**os.environ, **CREDS, "PYTHONPATH": str(ROOT)}
     p = subprocess.Popen([sys.executable, "-m", "matc", "push", *map(str, STDLIB), "--server", verse_host.server],
                          stderr=subprocess.PIPE, text=True, env=env)
     try:
         assert verse_host.wait_until(lambda h: h.received["m_fragment_create"] > 0, timeout=60)
-        p.send_signal(signal.SIGINT)
+        p.send_signal(sig)
         err = p.communicate(timeout=20)[1]
     finally:
         if p.poll() is None:
             p.kill()
     if p.returncode == 0:
         pytest.skip("the push finished before the signal")
-    assert p.returncode == 128 + signal.SIGINT, err
-    assert "interrupted by SIGINT" in err and "internal" not in err
+    assert p.returncode == 128 + sig, err
+    assert f"interrupted by {signal.Signals(sig).name}" in err and "internal" not in err
     assert verse_host.wait_until(lambda h: h.received["connect_terminate"] == 1, timeout=5)
 
 
