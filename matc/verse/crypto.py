@@ -88,13 +88,13 @@ def xor_body(datagram: bytes, key: bytes) -> bytes:
     n = len(datagram) - 4
     off = key[packet_id % KEY_BYTES]
     if n <= _STREAM:
-        # the stream's first n bytes as a number: the top n of the cached _STREAM bytes' number
-        stream = _stream_number(key, off) >> ((_STREAM - n) << 3)
+        stream = _stream_prefix(key, off, n)
     else:
-        stream = int.from_bytes(_keystream(key, off, n // KEY_BYTES + 1)[:n], "big")
-    # one big-integer XOR per datagram, never a Python loop over its bytes
-    body = int.from_bytes(datagram[4:], "big") ^ stream
-    return datagram[:4] + body.to_bytes(n, "big")
+        stream = int.from_bytes(_keystream(key, off, n // KEY_BYTES + 1)[:n], "little")
+    # one big-integer XOR per datagram, never a Python loop over its bytes; little-endian, as
+    # the XOR is bytewise either way and CPython converts that order ~10 % faster
+    body = int.from_bytes(datagram[4:], "little") ^ stream
+    return datagram[:4] + body.to_bytes(n, "little")
 
 
 _STREAM = 1500                 # a datagram's most bytes: one cached stream per offset covers any
@@ -111,6 +111,15 @@ def _keystream(key: bytes, off: int, repeats: int) -> bytes:
 
 @functools.lru_cache(maxsize=256)
 def _stream_number(key: bytes, off: int) -> int:
-    """The first _STREAM bytes of _keystream(key, off) as one big-endian
+    """The first _STREAM bytes of _keystream(key, off) as one little-endian
     number (the conversion was a third of a datagram's XOR)."""
-    return int.from_bytes(_keystream(key, off, _STREAM // KEY_BYTES + 1)[:_STREAM], "big")
+    return int.from_bytes(_keystream(key, off, _STREAM // KEY_BYTES + 1)[:_STREAM], "little")
+
+
+@functools.lru_cache(maxsize=2048)
+def _stream_prefix(key: bytes, off: int, n: int) -> int:
+    """The stream's first ``n`` bytes as a number (the low n bytes of
+    _stream_number): a session's datagrams come in a few lengths per offset,
+    so each is cut once, not at every datagram (at most 2,048 of up to 1,500
+    bytes are kept: 3 MB)."""
+    return _stream_number(key, off) & ((1 << (n << 3)) - 1)
