@@ -129,22 +129,25 @@ def xor_stream(datagram: bytes, key: bytes) -> bytes:
         return bytes(datagram)
     start = (4 + key[pid % KEY_BYTES]) % KEY_BYTES
     if n <= _STREAM_BYTES:
-        stream = _stream_number(key, start) >> ((_STREAM_BYTES - n) << 3)     # its first n bytes
+        stream = _stream_prefix(key, start, n)
     else:
-        stream = int.from_bytes(((key[start:] + key[:start]) * (n // KEY_BYTES + 1))[:n], "big")
-    # one big-integer XOR instead of a Python loop over the bytes
-    body = int.from_bytes(datagram[4:], "big") ^ stream
-    return bytes(datagram[:4]) + body.to_bytes(n, "big")
+        stream = int.from_bytes(((key[start:] + key[:start]) * (n // KEY_BYTES + 1))[:n], "little")
+    # one big-integer XOR instead of a Python loop over the bytes (bytewise: little-endian
+    # numbers give the same bytes, and CPython converts that order faster)
+    body = int.from_bytes(datagram[4:], "little") ^ stream
+    return bytes(datagram[:4]) + body.to_bytes(n, "little")
 
 
 _STREAM_BYTES = 1536
 
 
-@functools.lru_cache(maxsize=256)
-def _stream_number(key: bytes, start: int) -> int:
-    """The key stream from ``start`` as one number, made once per key and
-    start, not per datagram (the host's CPU counts in bench_verse)."""
-    return int.from_bytes(((key[start:] + key[:start]) * (_STREAM_BYTES // KEY_BYTES))[:_STREAM_BYTES], "big")
+@functools.lru_cache(maxsize=2048)
+def _stream_prefix(key: bytes, start: int, n: int) -> int:
+    """The key stream from ``start``, its first ``n`` bytes as a little-endian
+    number, made once per key, start and length, not per datagram (the host's
+    CPU counts in bench_verse)."""
+    whole = ((key[start:] + key[:start]) * (_STREAM_BYTES // KEY_BYTES))[:n]
+    return int.from_bytes(whole, "little")
 
 
 def login_block(name: str, password: str, rng=None) -> bytes:
