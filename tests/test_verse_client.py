@@ -283,6 +283,26 @@ def test_an_acked_command_leaves_the_generation_table_and_one_still_queued_keeps
         t.sock.close()
 
 
+def test_a_held_tail_waits_for_the_next_chunk_and_goes_with_it():
+    def color(fid):
+        return b"\x44\x00\x00\x00\x01" + fid.to_bytes(2, "big") + b"\x00" + bytes(24)     # 32 bytes
+    s, t, sent = _offline_session()
+    try:
+        t.hold_tail = True                      # a push between its chunks
+        t.send_many([color(f) for f in range(50)])
+        t.flush()
+        assert len(sent) == 1 and len(sent[0]) == 4 + 46 * 32      # one full datagram; 4 held, no empty one
+        assert t.tail_held() and t.queued == 4
+        t.send_many([color(f) for f in range(50, 100)])
+        t.hold_tail = False                     # the last chunk
+        t.flush()
+        bodies = [crypto.xor_body(d, t.key)[4:] for d in sent]
+        assert [len(b) // 32 for b in bodies[:3]] == [46, 46, 8]
+        assert b"".join(bodies[:3]) == b"".join(color(f) for f in range(100))
+    finally:
+        t.sock.close()
+
+
 def test_the_waits_for_silence_follow_the_shortest_round_trip_from_the_first_ack():
     from matc.verse import session as S
     s, t, sent = _offline_session()

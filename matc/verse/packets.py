@@ -68,6 +68,9 @@ class Packets:
         # the last generation of the newest send_many that queued an address queued before (or
         # twice): a command of a later generation has not been replaced, and needs no look-up
         self._replaced_at = 0
+        # set by a caller about to queue more at once (a push between its chunks): the queue's last
+        # commands, short of a datagram, wait for them instead of going in a datagram of their own
+        self.hold_tail = False
         self.unacked: dict[int, _Sent] = {}
         self.unacked_bytes = 0
         self.acks: deque = deque()          # [packet id, times left to send, may wait]
@@ -112,6 +115,13 @@ class Packets:
     def queued(self) -> int:
         """Commands waiting to be sent (replaced ones among them until they are looked at)."""
         return sum(len(run[2]) - run[3] for run in self.queue)
+
+    def tail_held(self) -> bool:
+        """What is queued is a held tail (hold_tail, and less than a datagram of it left)."""
+        if not self.hold_tail or len(self.queue) != 1:
+            return False
+        _, _, cmds, pos = self.queue[0]
+        return (len(cmds) - pos) * max(len(cmds[pos]), _SMALLEST) <= MAX_DATAGRAM - 4
 
     @property
     def lossy(self) -> bool:
@@ -172,8 +182,8 @@ class Packets:
             sizes = list(accumulate(map(len, batch)))
             # as many as fit in the room, and no more once the window is reached
             k = min(bisect_right(sizes, room), bisect_left(sizes, window) + 1)
-            if k == 0:
-                break
+            if k == 0 or self.hold_tail and len(queue) == 1 and k == len(batch) == len(cmds) - pos:
+                break           # nothing fits, or the held tail: all that is left, and it fits
             a, g = addrs[pos:pos + k], gens[pos:pos + k]
             if pos + k < len(cmds):
                 run[3] = pos + k

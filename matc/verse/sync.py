@@ -155,22 +155,38 @@ def _send_round(session: Session, node: MaterialNode, layout: Layout) -> int:
     create, destroy = differences(layout, node.slots)
     t = session.transport
     i = 0
-    while i < len(create):
-        stop = min(i + CHUNK, len(create))
-        if t.lossy:
-            session.wait(lambda: not t.lossy or create[i] < _in_place_below(node),
-                         "waiting for the server's table to grow", session.timeout)
-            if t.lossy:
-                below = _in_place_below(node)
-                stop = next((k for k in range(i + 1, stop) if create[k] >= below), stop)
-        take = create[i:stop]
-        session.send_creates(node, take, list(map(layout.slots.__getitem__, take)),
-                             list(map(layout.fragments.__getitem__, take)), destroys=False)
-        i += len(take)
-        while t.queued >= CHUNK:        # what the window holds back: wait for ACKs, not a sleep
-            session.pump(0.01)
+    try:
+        while i < len(create):
+            i = _send_chunk(session, node, layout, create, i)
+    finally:
+        t.hold_tail = False
     session.send_fragments(node, [(f, None, None) for f in destroy])
     return len(create) + len(destroy)
+
+
+def _send_chunk(session: Session, node: MaterialNode, layout: Layout, create: list, i: int) -> int:
+    """Queue up to CHUNK of ``create`` from ``i`` and send while the queue
+    holds CHUNK or more; where the next chunk goes on from.  Between chunks
+    of a clean path the last commands short of a datagram wait for the next
+    chunk (hold_tail): each chunk's end was a short datagram and an empty
+    one (about 190 of a 65,000-fragment push's 1,590)."""
+    t = session.transport
+    t.hold_tail = False             # a lossy wait below needs every queued id sent
+    stop = min(i + CHUNK, len(create))
+    if t.lossy:
+        session.wait(lambda: not t.lossy or create[i] < _in_place_below(node),
+                     "waiting for the server's table to grow", session.timeout)
+        if t.lossy:
+            below = _in_place_below(node)
+            stop = next((k for k in range(i + 1, stop) if create[k] >= below), stop)
+    take = create[i:stop]
+    session.send_creates(node, take, list(map(layout.slots.__getitem__, take)),
+                         list(map(layout.fragments.__getitem__, take)), destroys=False)
+    i += len(take)
+    t.hold_tail = i < len(create) and not t.lossy
+    while t.queued >= CHUNK:        # what the window holds back: wait for ACKs, not a sleep
+        session.pump(0.01)
+    return i
 
 
 def _in_place_below(node: MaterialNode) -> int:

@@ -135,8 +135,9 @@ class Transport(Packets):
         now = time.monotonic()
         self._resend_stale(now)
         while True:
-            sendable = bool(self.queue) and self.unacked_bytes < WINDOW_BYTES
-            urgent = sendable or any(not lazy for _, _, lazy in self.acks) or bool(self._due_naks(now))
+            held = self.tail_held()     # more comes at once: the ACKs due go with it, not alone
+            sendable = bool(self.queue) and self.unacked_bytes < WINDOW_BYTES and not held
+            urgent = sendable or not held and any(not lazy for _, _, lazy in self.acks) or bool(self._due_naks(now))
             if not urgent and not (now - self.last_out >= KEEPALIVE):
                 return
             body = bytearray()
