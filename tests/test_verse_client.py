@@ -117,8 +117,14 @@ def test_foreign_echo_is_told_from_our_own(tmp_path):
     for raw in (ours, b"\x44\x00\x00\x00\x01\x00\x03\x05"):
         got = codec.read_body(b"\0\0\0\x09" + raw)[0][0]
         s._fragment(got)
-    assert node.foreign == [(3, b"\x44\x00\x00\x00\x01\x00\x03\x05")]
+    assert node.foreign == {3: b"\x44\x00\x00\x00\x01\x00\x03\x05"}
     assert set(node.slots) == {2, 3}
+    # another client changing one id again and again: one entry, the latest; and no progress of ours
+    echoed = node.changed_at
+    for k in range(50):             # destroyed and made a view again, by turns
+        s._fragment(codec.read_body(b"\0\0\0\x09" + b"\x44\x00\x00\x00\x01\x00\x03" + bytes((5 if k % 2 else 0xFF,)))[0][0])
+    assert node.foreign == {3: b"\x44\x00\x00\x00\x01\x00\x03\x05"}
+    assert node.changed_at == echoed > 0
 
 
 def test_a_first_data_datagram_of_id_3_is_no_loss_but_a_later_gap_is():
@@ -134,6 +140,20 @@ def test_a_first_data_datagram_of_id_3_is_no_loss_but_a_later_gap_is():
         assert t.lossy and 4 in t.naks and t.stats.gaps_in == 1
         t.lossy_until -= packets.LOSSY_FOR          # a second on without another loss
         assert not t.lossy                          # the full window is back (it stayed strict for good)
+    finally:
+        t.sock.close()
+
+
+def test_ids_that_leap_ahead_again_and_again_keep_at_most_max_naks_gaps_asked_for():
+    from matc.verse.transport import Transport
+    t = Transport("127.0.0.1", 9, timeout=1)
+    try:
+        t.key = bytes(64)
+        pid = 2
+        for _ in range(20):                 # a hostile server: each datagram 4,000 ids past the last
+            pid += 4000
+            t._receive(pid.to_bytes(4, "big") + codec.node_subscribe(5))
+        assert t.in_expected == pid + 1 and 0 < len(t.naks) <= packets.MAX_NAKS
     finally:
         t.sock.close()
 
@@ -178,9 +198,9 @@ def test_a_datagram_that_is_not_exactly_our_echoes_is_read_command_by_command():
     m = sync.place(_big(60), 1, {})
     ids = sorted(m.slots)[:10]
     theirs = m.slots[ids[5]][:-1] + b"\x01"                  # another client's blue for id 6
-    for body, taken, foreign in ((b"".join(m.slots[f] for f in ids)[:-3], 9, []),
+    for body, taken, foreign in ((b"".join(m.slots[f] for f in ids)[:-3], 9, {}),
                                  (b"".join(theirs if f == ids[5] else m.slots[f] for f in ids), 5,
-                                  [(ids[5], theirs)])):
+                                  {ids[5]: theirs})):
         s, t, _ = _offline_session()
         try:
             node = s.nodes[1] = MaterialNode(1, 1, "big", subscribed=True)
@@ -221,6 +241,64 @@ def test_a_newer_command_to_an_address_replaces_the_queued_one_and_the_one_to_re
         body = crypto.xor_body(sent[0], t.key)[4:]
         assert body == view(1) + codec.fragment_destroy(1, 2) + codec.fragment_destroy(1, 3)
         assert t.idle is False and t.queued == 0 and len(t.unacked) == 1
+    finally:
+        t.sock.close()
+
+
+def test_a_run_queued_after_the_last_replacement_goes_unlooked_and_a_repeat_within_one_run_is_dropped():
+    def view(fid, kind=5):
+        return b"\x44\x00\x00\x00\x01" + fid.to_bytes(2, "big") + bytes((kind,))
+    s, t, sent = _offline_session()
+    try:
+        t.send_many([view(1), view(2), view(1, 6)])     # view(1) twice in one run: the later wins
+        t.flush()
+        assert crypto.xor_body(sent[0], t.key)[4:] == view(2) + view(1, 6)
+        replaced_at = t._replaced_at
+        assert replaced_at == 3
+        t.send_many([view(3), view(4)])                 # new addresses: no replacement is recorded
+        assert t._replaced_at == replaced_at
+        t.send(view(3, 7))                              # replaces view(3), queued before it
+        del sent[:]
+        t.flush()
+        assert crypto.xor_body(sent[0], t.key)[4:] == view(4) + view(3, 7)
+    finally:
+        t.sock.close()
+
+
+def test_an_acked_command_leaves_the_generation_table_and_one_still_queued_keeps_its_place():
+    def view(fid, kind=5):
+        return b"\x44\x00\x00\x00\x01" + fid.to_bytes(2, "big") + bytes((kind,))
+    s, t, sent = _offline_session()
+    try:
+        t.send_many([view(1), view(2)])
+        t.flush()
+        t.send(view(2, 6))                  # queued again while view(2) is in flight
+        pid = int.from_bytes(sent[0][:4], "big")
+        t._receive(crypto.xor_body((2).to_bytes(4, "big") + codec.ack(pid), t.key))
+        assert set(t.generation) == {view(2)[:7]}       # view(1) is done; the newer view(2) is queued
+        del sent[:]
+        t.flush()
+        assert crypto.xor_body(sent[0], t.key)[4:].endswith(view(2, 6))
+    finally:
+        t.sock.close()
+
+
+def test_a_held_tail_waits_for_the_next_chunk_and_goes_with_it():
+    def color(fid):
+        return b"\x44\x00\x00\x00\x01" + fid.to_bytes(2, "big") + b"\x00" + bytes(24)     # 32 bytes
+    s, t, sent = _offline_session()
+    try:
+        t.hold_tail = True                      # a push between its chunks
+        t.send_many([color(f) for f in range(50)])
+        t.flush()
+        assert len(sent) == 1 and len(sent[0]) == 4 + 46 * 32      # one full datagram; 4 held, no empty one
+        assert t.tail_held() and t.queued == 4
+        t.send_many([color(f) for f in range(50, 100)])
+        t.hold_tail = False                     # the last chunk
+        t.flush()
+        bodies = [crypto.xor_body(d, t.key)[4:] for d in sent]
+        assert [len(b) // 32 for b in bodies[:3]] == [46, 46, 8]
+        assert b"".join(bodies[:3]) == b"".join(color(f) for f in range(100))
     finally:
         t.sock.close()
 
@@ -577,21 +655,22 @@ def test_watch_refills_a_restarted_server_and_force_reasserts(verse_host, tmp_pa
 
 
 @pytest.mark.slow
-def test_an_interrupted_push_sends_connect_terminate(verse_host):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_an_interrupted_push_sends_connect_terminate(verse_host, sig):
     env = {**os.environ, **CREDS, "PYTHONPATH": str(ROOT)}
     p = subprocess.Popen([sys.executable, "-m", "matc", "push", *map(str, STDLIB), "--server", verse_host.server],
                          stderr=subprocess.PIPE, text=True, env=env)
     try:
         assert verse_host.wait_until(lambda h: h.received["m_fragment_create"] > 0, timeout=60)
-        p.send_signal(signal.SIGINT)
+        p.send_signal(sig)
         err = p.communicate(timeout=20)[1]
     finally:
         if p.poll() is None:
             p.kill()
     if p.returncode == 0:
         pytest.skip("the push finished before the signal")
-    assert p.returncode == 128 + signal.SIGINT, err
-    assert "interrupted by SIGINT" in err and "internal" not in err
+    assert p.returncode == 128 + sig, err
+    assert f"interrupted by {signal.Signals(sig).name}" in err and "internal" not in err
     assert verse_host.wait_until(lambda h: h.received["connect_terminate"] == 1, timeout=5)
 
 

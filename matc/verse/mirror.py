@@ -29,15 +29,28 @@ class MaterialNode:
     slots: dict = field(default_factory=dict)         # frag id -> the command's bytes, as received
     fragments: dict = field(default_factory=dict)     # frag id -> Fragment
     ours: dict = field(default_factory=dict)          # frag id -> [(bytes or None, Fragment)] sent, not yet echoed
-    foreign: list = field(default_factory=list)       # [(frag id, bytes or None)] others' changes
-    expect: dict = field(default_factory=dict)        # frag id -> (bytes, Fragment) of the layout pushed
-    changed_at: float = 0.0
+    foreign: dict = field(default_factory=dict)       # frag id -> bytes or None: others' latest changes
+    expect: object = field(default_factory=dict)      # .get(frag id) -> (bytes, Fragment) of the layout pushed
+    changed_at: float = 0.0                          # when an echo of ours last arrived
     high: int = -1                                    # the highest fragment id the server has echoed
 
     def table_size(self) -> int:
         """What the server's table holds at least (a lower bound from the
         echoes: its table grows 32 slots at a time and never shrinks)."""
         return -(-(self.high + 1) // TABLE_STEP) * TABLE_STEP
+
+
+@dataclass(frozen=True)
+class Expected:
+    """A pushed layout's (bytes, Fragment) by fragment id, read from its own
+    two tables when asked (an echo that is none of the creates in flight),
+    not copied into a third at every push (65,000 pairs for a big one)."""
+    slots: dict
+    fragments: dict
+
+    def get(self, fid: int):
+        raw = self.slots.get(fid)
+        return None if raw is None else (raw, self.fragments[fid])
 
 
 class Mirror:
@@ -136,14 +149,16 @@ class Mirror:
             node.fragments[fid] = fragment
             if fid > node.high:
                 node.high = fid
-        node.changed_at = time.monotonic()
         sent = node.ours.get(fid)
         for i, (cmd, _) in enumerate(sent or ()):
             if cmd == raw:
                 del sent[:i + 1]        # ours, and what we sent before it
+                # only our echoes are a push's progress: a server (or client) that keeps changing
+                # the node held sync._settle's wait for ever, and the list of changes grew with it
+                node.changed_at = time.monotonic()
                 break
         else:
-            node.foreign.append((fid, raw))
+            node.foreign[fid] = raw     # one entry an id, however often it changes
         if self.on_fragment is not None:
             self.on_fragment(node, fid, raw)
 
@@ -153,7 +168,7 @@ _FIRST, _SECOND = operator.itemgetter(0), operator.itemgetter(1)
 
 def _echoed_run(nodes: dict, data: bytes, at: int) -> tuple[Optional[MaterialNode], int]:
     """(node, how many) where the rest of ``data`` from ``at`` is exactly the
-    echoes of one create in flight each for consecutive ids of one node (a
+    echoes of the oldest create in flight of each of consecutive ids of one node (a
     push's echoes nearly always are: the test host keeps the order, the
     reference server's hash-bucket queue did for 97 of 100 here), stored in
     whole-list steps; (None, 0) where it is not, and nothing is stored: the
@@ -178,15 +193,21 @@ def _echoed_run(nodes: dict, data: bytes, at: int) -> tuple[Optional[MaterialNod
     if not last or last[0][0] is None or not data.startswith(last[0][0], end - size):
         return None, 0
     fids = range(fid, fid + count)
-    sents = list(map(ours.get, fids))
-    if None in sents or set(map(len, sents)) != {1}:
+    try:
+        # each id's records in flight, the first of each, its bytes: a missing id (KeyError), one
+        # with none in flight (IndexError) or a destroy's (TypeError in the join) is not such a run
+        sents = list(map(ours.__getitem__, fids))
+        pairs = list(map(_FIRST, sents))
+        raws = list(map(_FIRST, pairs))
+        if data[at:] != b"".join(raws):
+            return None, 0
+    except (KeyError, IndexError, TypeError):
         return None, 0
-    pairs = list(map(_FIRST, sents))
-    raws, frags = list(map(_FIRST, pairs)), list(map(_SECOND, pairs))
-    if any(map(operator.is_, frags, itertools.repeat(None))) or data[at:] != b"".join(raws):
+    frags = list(map(_SECOND, pairs))
+    if any(map(operator.is_, frags, itertools.repeat(None))):
         return None, 0
-    # what the loop of _take_echoes does for each, for all of them
-    list(map(list.clear, sents))
+    # what _store does for an echo of the oldest create in flight (del sent[:1]), for all of them
+    list(map(operator.delitem, sents, itertools.repeat(0)))
     node.slots.update(zip(fids, raws))
     node.fragments.update(zip(fids, frags))
     node.high = max(node.high, fids[-1])

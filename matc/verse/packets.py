@@ -22,6 +22,7 @@ WINDOW_BYTES = 100_000      # unacknowledged command bytes in flight, as the ref
 RESEND_AFTER = 0.6          # s without an ACK (at least; 6 round trips) before a datagram's commands go again
 LOSSY_FOR = 1.0             # s after the last gap, NAK or timed-out datagram that the path still counts as lossy
 ACK_REPEATS = 3
+MAX_NAKS = 4096             # gaps asked for at once: a server whose ids leap ahead is not followed without bound
 MAX_COMMAND = MAX_DATAGRAM - 4 - 15         # room left for the packet id and three ACKs
 U32 = struct.Struct(">I")
 _SMALLEST = 8               # a fragment destroy's bytes; a shorter command is looked at in a second batch
@@ -64,6 +65,12 @@ class Packets:
         self.queue: deque = deque()
         self.generation: dict = {}
         self._gen = 0
+        # the last generation of the newest send_many that queued an address queued before (or
+        # twice): a command of a later generation has not been replaced, and needs no look-up
+        self._replaced_at = 0
+        # set by a caller about to queue more at once (a push between its chunks): the queue's last
+        # commands, short of a datagram, wait for them instead of going in a datagram of their own
+        self.hold_tail = False
         self.unacked: dict[int, _Sent] = {}
         self.unacked_bytes = 0
         self.acks: deque = deque()          # [packet id, times left to send, may wait]
@@ -86,22 +93,35 @@ class Packets:
         if max(map(len, commands)) > MAX_COMMAND:
             raise ValueError("command too long for a datagram")
         fragment, address = codec.CMD_FRAGMENT_CREATE, codec.address
-        if all(map(fragment.__eq__, map(_FIRST_BYTE, commands))):
+        every = all(map(fragment.__eq__, map(_FIRST_BYTE, commands)))
+        if every:
             addrs = list(map(_HEAD, commands))          # a fragment command's address: its first 7 bytes
         else:
             addrs = [c[:7] if c[0] == fragment else address(c) for c in commands]
         gens = range(self._gen + 1, self._gen + 1 + len(commands))
         self._gen += len(commands)
-        if None in addrs:       # a command every copy of which counts (node_create of a new node)
+        known = len(self.generation)        # it never shrinks: it grows by each address new to it
+        if not every and None in addrs:     # a command every copy of which counts (node_create of a new node)
             self.generation.update((a, g) for a, g in zip(addrs, gens) if a is not None)
+            fresh = len(addrs) - addrs.count(None)
         else:
             self.generation.update(zip(addrs, gens))    # a later command to an address wins, as it should
+            fresh = len(addrs)
+        if len(self.generation) - known != fresh:
+            self._replaced_at = self._gen
         self.queue.append([addrs, gens, commands, 0])
 
     @property
     def queued(self) -> int:
         """Commands waiting to be sent (replaced ones among them until they are looked at)."""
         return sum(len(run[2]) - run[3] for run in self.queue)
+
+    def tail_held(self) -> bool:
+        """What is queued is a held tail (hold_tail, and less than a datagram of it left)."""
+        if not self.hold_tail or len(self.queue) != 1:
+            return False
+        _, _, cmds, pos = self.queue[0]
+        return (len(cmds) - pos) * max(len(cmds[pos]), _SMALLEST) <= MAX_DATAGRAM - 4
 
     @property
     def lossy(self) -> bool:
@@ -120,9 +140,10 @@ class Packets:
     def _current(self, addr, gen) -> bool:
         return addr is None or self.generation.get(addr) == gen
 
-    def _numbered(self, body: bytes, carried: list, now: float) -> bytes:
+    def _numbered(self, body: bytes, carried: list, now: float, size: Optional[int] = None) -> bytes:
         """The next datagram (before the XOR) of ``body``, its commands
-        ``carried`` kept until it is ACKed."""
+        ``carried`` (``size`` bytes of them, where the caller knows) kept
+        until it is ACKed."""
         if not body:
             # Never an empty datagram (receivers drop those as runts and the id
             # looks lost): repeat the ACK of the last datagram received.
@@ -130,7 +151,8 @@ class Packets:
         pid = self.out_id
         self.out_id = (self.out_id + 1) & 0xFFFFFFFF or 1
         if carried:
-            size = sum(map(len, chain.from_iterable(map(_COMMANDS, carried))))
+            if size is None:
+                size = sum(map(len, chain.from_iterable(map(_COMMANDS, carried))))
             self.unacked[pid] = _Sent(now, carried, size)
             self.unacked_bytes += size
             self.stats.command_bytes_out += size
@@ -144,7 +166,8 @@ class Packets:
 
         A datagram's worth of a run is looked at as one batch (its sizes
         summed by accumulate, its cut found by bisect, its generations
-        compared by map) and taken by slicing the run's lists: no Python step
+        compared by map, or not at all where no address was queued again
+        after its commands were) and taken by slicing the run's lists: no Python step
         per command, and no item per command in the queue; the per-command
         loop is only for a batch with a replaced command in it."""
         queue, carried = self.queue, []
@@ -159,14 +182,15 @@ class Packets:
             sizes = list(accumulate(map(len, batch)))
             # as many as fit in the room, and no more once the window is reached
             k = min(bisect_right(sizes, room), bisect_left(sizes, window) + 1)
-            if k == 0:
-                break
+            if k == 0 or self.hold_tail and len(queue) == 1 and k == len(batch) == len(cmds) - pos:
+                break           # nothing fits, or the held tail: all that is left, and it fits
             a, g = addrs[pos:pos + k], gens[pos:pos + k]
             if pos + k < len(cmds):
                 run[3] = pos + k
             else:
                 queue.popleft()
-            if all(map(_same, map(generation, a), g)) or None in a and self._all_current(a, g):
+            if (g[0] > self._replaced_at or all(map(_same, map(generation, a), g))
+                    or None in a and self._all_current(a, g)):
                 carried.append((a, g, batch[:k] if k < len(batch) else batch))
                 room -= sizes[k - 1]
                 window -= sizes[k - 1]
@@ -178,6 +202,20 @@ class Packets:
         for _, _, c in carried:
             body += b"".join(c)
         return carried
+
+    def _forget(self, runs: list) -> None:
+        """The generations of ACKed commands dropped (those still the newest
+        of their address): the table holds what is queued or in flight, not
+        every address a session ever sent (a push's 65,000), so a later push
+        fills a small table, not a growing one."""
+        generation = self.generation
+        for a, g, _ in runs:
+            if g[0] > self._replaced_at and None not in a:
+                list(map(generation.__delitem__, a))      # none replaced since: each is its address's newest
+            else:
+                for addr, gen in zip(a, g):
+                    if addr is not None and generation.get(addr) == gen:
+                        del generation[addr]
 
     def _all_current(self, addrs, gens) -> bool:
         return all(map(self._current, addrs, gens))
@@ -221,7 +259,9 @@ class Packets:
         """Datagram ``pid`` arrived (newer than any before): NAK the ids it skipped."""
         first = not self.seen_data
         self.seen_data = True
-        for missing in range(self.in_expected, pid):
+        # each datagram may leap 4,096 ids ahead (transport): the NAKs kept stay below MAX_NAKS, the
+        # highest ids skipped going unasked (a gap that large is no loss to mend but a hostile server)
+        for missing in range(self.in_expected, min(pid, self.in_expected + max(MAX_NAKS - len(self.naks), 0))):
             # The reference server's first data datagram is id 3, not 2: a
             # NAK for an id never sent is ignored, so ask once, but it is no
             # loss (asked three times, 0.15 s apart, it held every first wait
@@ -244,6 +284,7 @@ class Packets:
                 sent = self.unacked.pop(ev.packet_id, None)
                 if sent is not None:
                     self.unacked_bytes -= sent.size
+                    self._forget(sent.commands)
                     # the first measure replaces the guess (smoothing from it would
                     # take dozens of ACKs, and every wait for silence is 4 round trips)
                     self.rtt = 0.875 * self.rtt + 0.125 * (now - sent.at) if self.rtt_measured else now - sent.at

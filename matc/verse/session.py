@@ -6,6 +6,7 @@ what to send; this module sends it and waits for the server to agree.
 """
 from __future__ import annotations
 
+import operator
 import time
 from typing import Callable, Optional
 
@@ -276,9 +277,10 @@ class Session(Mirror):
             return
         node.fresh = False
         ours = node.ours
-        if not destroys and not any(map(ours.get, fids)) and len(set(fids)) == len(fids):
+        if (not destroys and not any(map(ours.get, fids))
+                and (all(map(operator.lt, fids, fids[1:])) or len(set(fids)) == len(fids))):    # no id twice
             # one (command, fragment) each, set in one update
-            ours.update(zip(fids, [[pair] for pair in zip(commands, fragments)]))
+            ours.update(zip(fids, map(list, zip(zip(commands, fragments)))))     # [(command, fragment)] each
         else:
             for frag_id, command, fragment in zip(fids, commands, fragments):
                 record = (None if command[7] > 15 else command, fragment)     # type > 15: a destroy

@@ -8,6 +8,7 @@ against.  Stdlib only.
 """
 from __future__ import annotations
 
+import functools
 import os
 import random
 import struct
@@ -127,10 +128,26 @@ def xor_stream(datagram: bytes, key: bytes) -> bytes:
     if n <= 0:
         return bytes(datagram)
     start = (4 + key[pid % KEY_BYTES]) % KEY_BYTES
-    stream = (key[start:] + key[:start]) * (n // KEY_BYTES + 1)
-    # one big-integer XOR instead of a Python loop over the bytes
-    body = int.from_bytes(datagram[4:], "big") ^ int.from_bytes(stream[:n], "big")
-    return bytes(datagram[:4]) + body.to_bytes(n, "big")
+    if n <= _STREAM_BYTES:
+        stream = _stream_prefix(key, start, n)
+    else:
+        stream = int.from_bytes(((key[start:] + key[:start]) * (n // KEY_BYTES + 1))[:n], "little")
+    # one big-integer XOR instead of a Python loop over the bytes (bytewise: little-endian
+    # numbers give the same bytes, and CPython converts that order faster)
+    body = int.from_bytes(datagram[4:], "little") ^ stream
+    return bytes(datagram[:4]) + body.to_bytes(n, "little")
+
+
+_STREAM_BYTES = 1536
+
+
+@functools.lru_cache(maxsize=2048)
+def _stream_prefix(key: bytes, start: int, n: int) -> int:
+    """The key stream from ``start``, its first ``n`` bytes as a little-endian
+    number, made once per key, start and length, not per datagram (the host's
+    CPU counts in bench_verse)."""
+    whole = ((key[start:] + key[:start]) * (_STREAM_BYTES // KEY_BYTES))[:n]
+    return int.from_bytes(whole, "little")
 
 
 def login_block(name: str, password: str, rng=None) -> bytes:
