@@ -29,7 +29,8 @@ DisplayTransform; BakeResult (a file a bake wrote: Baked.result, and each map
 of BakedSet.results), TextureSet and WrittenMap (a set's files),
 SamplingChoice (what --samples auto chose), Bench, BenchRow and
 Recommendation (what bench measured).  A set's packages are
-``packages={"gltf": path, "mtlx": path}``.
+``packages={"gltf": path, "mtlx": path}``, or Package(kind, path, named)
+objects whose messages name them as ``named`` (matc bake's --gltf) says.
 """
 from __future__ import annotations
 
@@ -47,7 +48,8 @@ __all__ = ["Source", "ContextOptions", "exit_status", "compile", "lint", "fmt", 
            "bake_set", "render_preview", "render_sheet", "bench", "Compiled", "Linted", "Formatted", "Imported",
            "Baked", "BakedSet", "Previewed", "Sheeted", "Benched",
            "BakeSettings", "MapOptions", "PreviewSettings", "TimeRange", "DisplayTransform",
-           "BakeResult", "TextureSet", "WrittenMap", "SamplingChoice", "Bench", "BenchRow", "Recommendation"]
+           "BakeResult", "TextureSet", "WrittenMap", "SamplingChoice", "Bench", "BenchRow", "Recommendation",
+           "Package"]
 
 if TYPE_CHECKING:       # for readers and type checkers; at run time see __getattr__
     from matc.readers.importer import Imported, import_source as import_
@@ -61,6 +63,7 @@ if TYPE_CHECKING:       # for readers and type checkers; at run time see __getat
     from matc.run.texture_set import TextureSet, WrittenMap
     from matc.run.sampling import SamplingChoice
     from matc.run.benchmark import Bench, Recommendation, Row as BenchRow
+    from matc.backends.packages.needs import Package
 
 #: Defined elsewhere and loaded on first use: ``matc lint`` never pays for
 #: the importer's or the renderer's imports.
@@ -81,7 +84,8 @@ _ELSEWHERE = {"Imported": ("matc.readers.importer", "Imported"),
               "SamplingChoice": ("matc.run.sampling", "SamplingChoice"),
               "Bench": ("matc.run.benchmark", "Bench"),
               "BenchRow": ("matc.run.benchmark", "Row"),
-              "Recommendation": ("matc.run.benchmark", "Recommendation")}
+              "Recommendation": ("matc.run.benchmark", "Recommendation"),
+              "Package": ("matc.backends.packages.needs", "Package")}
 
 
 def __getattr__(name):

@@ -98,6 +98,13 @@ def test_a_set_takes_its_packages_by_kind(tmp_path):
                           packages=[("--gltf", str(tmp_path / "w.gltf"))])
     assert [d.code for d in words.diagnostics] == ["E901"] and '{"gltf": path' in words.diagnostics[0].message
     assert not list(tmp_path.glob("w*"))
+    # what a package refuses names it as its caller does: the API's argument, or a Package's own name
+    for packages, said in (({"gltf": str(tmp_path / "w.json")}, 'packages["gltf"] '),
+                           ([matc.Package("gltf", str(tmp_path / "w.json"), "--gltf")], "--gltf ")):
+        got = matc.bake_set(matc.Source(src, "m.mat"), str(tmp_path / "w_{map}.png"), packages=packages)
+        assert [d.code for d in got.diagnostics] == ["E901"], got.diagnostics
+        assert got.diagnostics[0].message.startswith(said + str(tmp_path / "w.json")), got.diagnostics
+    assert not list(tmp_path.glob("w*"))
 
 
 # --------------------------------------------------------------------------- exit classes and the rule

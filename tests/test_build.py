@@ -540,6 +540,19 @@ def test_built_packages_validate(tmp_path):
     assert all(f"bumpy_{k}.exr" in text for k in ("albedo", "normal", "height"))
 
 
+def test_what_a_package_refuses_in_a_build_names_the_manifest_key(tmp_path):
+    """The package's own refusal (a DirectX normal map in a MaterialX document) as the manifest says
+    it ('mtlx'), not as matc bake's option (--mtlx) would."""
+    lib = _set_library(tmp_path, SETS.split("[[build.target]]")[0] + (
+        '[[build.target]]\nsources = ["materials/bumpy.mat"]\nmtlx = "mtlx/{material}.mtlx"\n'
+        'out = "mtlx/{material}_{map}.{ext}"\nsizes = ["4"]\nsamples = 1\nnormal_convention = "directx"\n'))
+    res = build(str(lib / "matc.toml"), jobs=1)
+    assert res.exit_status() == 1 and [m.out for m in res.failed] == ["mtlx/bumpy.mtlx"], res
+    said = res.failed[0].report
+    assert "error: 'mtlx': the package reads OpenGL (+Y) normal maps" in said and "--mtlx" not in said, said
+    assert not (lib / "mtlx" / "bumpy.mtlx").exists()
+
+
 @pytest.mark.node
 def test_built_gltf_packages_pass_the_khronos_validator(tmp_path):
     from test_packages import _clean, _validator_report

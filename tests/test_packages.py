@@ -16,7 +16,7 @@ import pytest
 
 import matc
 from matc import api
-from matc.backends.packages import package_bytes, package_problems, write_package
+from matc.backends.packages import Package, package_bytes, package_problems, write_package
 from matc.diagnostics import MatcError
 from matc.engines.bands import BakeSettings
 from matc.run.texture_set import TextureSet, WrittenMap
@@ -111,7 +111,7 @@ def test_khronos_validator_finds_no_error_and_no_warning(tmp_path, suffix):
     ts = _gltf_maps(_set(tmp_path / "maps"))
     asset = tmp_path / "pkg" / f"marble{suffix}"
     asset.parent.mkdir()
-    write_package("--gltf", str(asset), ts)
+    write_package(Package("gltf", str(asset)), ts)
     report = _validator_report(asset)
     _clean(report)
     assert report["issues"]["numInfos"] == 0, report["issues"]["messages"]
@@ -126,7 +126,7 @@ def test_the_validator_sees_a_broken_asset(tmp_path):
     """The check can fail: an accessor whose min disagrees with its data is an error."""
     ts = _gltf_maps(_set(tmp_path))
     asset = tmp_path / "marble.gltf"
-    write_package("--gltf", str(asset), ts)
+    write_package(Package("gltf", str(asset)), ts)
     doc = json.loads(asset.read_text())
     doc["accessors"][1]["min"] = [0.5, 0.0, 0.0]
     asset.write_text(json.dumps(doc))
@@ -138,7 +138,7 @@ def test_the_validator_sees_a_broken_asset(tmp_path):
 def test_without_a_normal_map_there_is_no_tangent_and_no_normal_texture(tmp_path):
     ts = _set(tmp_path, normal=False, height=False)
     asset = tmp_path / "marble.gltf"
-    write_package("--gltf", str(asset), ts)
+    write_package(Package("gltf", str(asset)), ts)
     doc = json.loads(asset.read_text())
     assert "TANGENT" not in doc["meshes"][0]["primitives"][0]["attributes"]
     assert "normalTexture" not in doc["materials"][0]
@@ -182,7 +182,7 @@ def test_a_texel_baked_at_plane_uv_is_the_one_gltf_reads_there(tmp_path):
     _write_rgb(png, oiio.ImageBuf(str(albedo)).get_pixels(oiio.FLOAT))     # linear: read back as written
     ts = TextureSet("uvs", (WrittenMap("uvs", "albedo", str(png), "color", width, height, ("R", "G", "B")),))
     asset = tmp_path / "uvs.gltf"
-    write_package("--gltf", str(asset), ts)
+    write_package(Package("gltf", str(asset)), ts)
     doc = json.loads(asset.read_text())
     texels = oiio.ImageBuf(str(png)).get_pixels(oiio.FLOAT)
     for column in range(width):
@@ -196,7 +196,7 @@ def test_a_texel_baked_at_plane_uv_is_the_one_gltf_reads_there(tmp_path):
 
 def test_tangent_frame_is_the_opengl_normal_maps(tmp_path):
     """TANGENT +U with w = +1: the bitangent N x T is +V, the green axis of an OpenGL normal map."""
-    doc = json.loads(package_bytes("--gltf", str(tmp_path / "m.gltf"), _gltf_maps(_set(tmp_path))))
+    doc = json.loads(package_bytes(Package("gltf", str(tmp_path / "m.gltf")), _gltf_maps(_set(tmp_path))))
     attrs = doc["meshes"][0]["primitives"][0]["attributes"]
     n, t = _accessor(doc, attrs["NORMAL"])[0], _accessor(doc, attrs["TANGENT"])[0]
     assert np.cross(n, t[:3]) * t[3] == pytest.approx([0, 1, 0])
@@ -210,17 +210,17 @@ def test_samplers_repeat_only_a_tileable_set(tmp_path):
     said_not = _gltf_maps(_set(tmp_path / "c", meta={"matc:tileable": "0"}))
     wraps = []
     for ts in (plain, tiled, said_not):
-        doc = json.loads(package_bytes("--gltf", str(tmp_path / "m.gltf"), ts))
+        doc = json.loads(package_bytes(Package("gltf", str(tmp_path / "m.gltf")), ts))
         wraps.append((doc["samplers"][0]["wrapS"], doc["samplers"][0]["wrapT"]))
     assert wraps == [(33071, 33071), (10497, 10497), (33071, 33071)]
 
 
 def test_material_asset_and_bytes(tmp_path):
     ts = _gltf_maps(_set(tmp_path))
-    one = package_bytes("--gltf", str(tmp_path / "m.gltf"), ts)
-    assert one == package_bytes("--gltf", str(tmp_path / "m.gltf"), ts)
-    assert package_bytes("--gltf", str(tmp_path / "m.glb"), ts) == package_bytes("--gltf", str(tmp_path / "m.glb"),
-                                                                                ts)
+    one = package_bytes(Package("gltf", str(tmp_path / "m.gltf")), ts)
+    assert one == package_bytes(Package("gltf", str(tmp_path / "m.gltf")), ts)
+    glb = Package("gltf", str(tmp_path / "m.glb"))
+    assert package_bytes(glb, ts) == package_bytes(glb, ts)
     doc = json.loads(one)
     assert doc["asset"]["generator"] == f"matc {matc.__version__}"
     mat = doc["materials"][0]
@@ -239,7 +239,7 @@ def test_image_uris_are_relative_and_percent_encoded(tmp_path):
     ts = _gltf_maps(_set(tmp_path / "my maps", name="marble"))
     asset = tmp_path / "out" / "deep" / "marble.gltf"
     asset.parent.mkdir(parents=True)
-    write_package("--gltf", str(asset), ts)
+    write_package(Package("gltf", str(asset)), ts)
     doc = json.loads(asset.read_text())
     assert [i["uri"] for i in doc["images"]] == ["../../my%20maps/marble_albedo.png",
                                                  "../../my%20maps/marble_normal.png"]
@@ -268,7 +268,7 @@ def test_materialx_document_validates_and_binds_the_maps(tmp_path):
     ts = _set(tmp_path / "maps")
     path = tmp_path / "pkg" / "marble.mtlx"
     path.parent.mkdir()
-    write_package("--mtlx", str(path), ts)
+    write_package(Package("mtlx", str(path)), ts)
     doc, (ok, message) = _validated(path)
     assert ok, message
     material = doc.getNode("marble")
@@ -286,7 +286,7 @@ def test_materialx_document_validates_and_binds_the_maps(tmp_path):
     remap = displacement.getInput("displacement").getConnectedNode()
     assert remap.getInput("outhigh").getValue() == pytest.approx(0.02)
     assert remap.getInput("in").getConnectedNode().getInput("file").getValueString() == "../maps/marble_height.exr"
-    assert path.read_bytes() == package_bytes("--mtlx", str(path), ts)
+    assert path.read_bytes() == package_bytes(Package("mtlx", str(path)), ts)
 
 
 def test_materialx_generates_a_shader_that_samples_every_map(tmp_path):
@@ -296,7 +296,7 @@ def test_materialx_generates_a_shader_that_samples_every_map(tmp_path):
     gen_glsl = pytest.importorskip("MaterialX.PyMaterialXGenGlsl")
     mx = _materialx()
     path = tmp_path / "marble.mtlx"
-    write_package("--mtlx", str(path), _set(tmp_path))
+    write_package(Package("mtlx", str(path)), _set(tmp_path))
     doc, (ok, message) = _validated(path)
     assert ok, message
     generator = gen_glsl.GlslShaderGenerator.create()
@@ -311,7 +311,7 @@ def test_materialx_validate_can_fail(tmp_path):
     """The check can fail: a base_color fed a float image is a type mismatch."""
     ts = _set(tmp_path, normal=False, height=False)
     path = tmp_path / "m.mtlx"
-    write_package("--mtlx", str(path), ts)
+    write_package(Package("mtlx", str(path)), ts)
     path.write_text(path.read_text().replace('type="color3" nodename', 'type="float" nodename'))
     assert not _validated(path)[1][0]
 
@@ -322,7 +322,7 @@ def test_materialx_linear_colour_maps_and_periodic_tileable_sets(tmp_path):
     ts = TextureSet("1 odd-name", (WrittenMap("1 odd-name", "albedo", str(exr), "color", 4, 4, ("R", "G", "B"),
                                               {"matc:tileable": True}),))
     path = tmp_path / "m.mtlx"
-    write_package("--mtlx", str(path), ts)
+    write_package(Package("mtlx", str(path)), ts)
     doc, (ok, message) = _validated(path)
     assert ok, message
     image = doc.getNode("_1_odd_name_albedo_image")
@@ -333,11 +333,11 @@ def test_materialx_linear_colour_maps_and_periodic_tileable_sets(tmp_path):
 # --------------------------------------------------------------------------- refusals
 
 
-def _refused(option, path, ts, code):
+def _refused(kind, path, ts, code):
     before = sorted(os.listdir(os.path.dirname(os.path.abspath(path)))) if os.path.isdir(
         os.path.dirname(os.path.abspath(path))) else None
     with pytest.raises(MatcError) as e:
-        write_package(option, str(path), ts)
+        write_package(Package(kind, str(path)), ts)
     assert [d.code for d in e.value.diagnostics] == [code]
     if before is not None:
         assert sorted(os.listdir(os.path.dirname(os.path.abspath(path)))) == before     # nothing written
@@ -347,28 +347,28 @@ def _refused(option, path, ts, code):
 def test_refusals_leave_no_file(tmp_path):
     ts = _set(tmp_path)
     gl = _gltf_maps(ts)
-    assert "must end in .gltf or .glb" in _refused("--gltf", tmp_path / "m.json", gl, "E901")
-    assert "must end in .mtlx" in _refused("--mtlx", tmp_path / "m.xml", ts, "E901")
-    assert "PNG or JPEG" in _refused("--gltf", tmp_path / "m.gltf", ts, "E901")          # the height is EXR
-    assert "albedo" in _refused("--gltf", tmp_path / "m.gltf",
+    assert "must end in .gltf or .glb" in _refused("gltf", tmp_path / "m.json", gl, "E901")
+    assert "must end in .mtlx" in _refused("mtlx", tmp_path / "m.xml", ts, "E901")
+    assert "PNG or JPEG" in _refused("gltf", tmp_path / "m.gltf", ts, "E901")          # the height is EXR
+    assert "albedo" in _refused("gltf", tmp_path / "m.gltf",
                                 TextureSet("marble", tuple(m for m in gl.maps if m.map != "albedo")), "E901")
     directx = TextureSet("marble", tuple(
         WrittenMap(m.material, m.map, m.path, m.role, m.width, m.height, m.channels,
                    {"matc:normal_convention": "directx"} if m.map == "normal" else m.metadata) for m in gl.maps))
-    assert "OpenGL (+Y)" in _refused("--gltf", tmp_path / "m.gltf", directx, "E901")
-    assert "OpenGL (+Y)" in _refused("--mtlx", tmp_path / "m.mtlx", directx, "E901")
-    assert "does not exist" in _refused("--gltf", tmp_path / "no" / "m.gltf", gl, "E900")
+    assert "OpenGL (+Y)" in _refused("gltf", tmp_path / "m.gltf", directx, "E901")
+    assert "OpenGL (+Y)" in _refused("mtlx", tmp_path / "m.mtlx", directx, "E901")
+    assert "does not exist" in _refused("gltf", tmp_path / "no" / "m.gltf", gl, "E900")
     (tmp_path / "dir.gltf").mkdir()
-    assert "directory" in _refused("--gltf", tmp_path / "dir.gltf", gl, "E900")
+    assert "directory" in _refused("gltf", tmp_path / "dir.gltf", gl, "E900")
 
 
 def test_a_package_over_one_of_its_maps_or_an_input_is_refused_by_name(tmp_path):
     maps = {"albedo": str(tmp_path / "x.gltf")}          # does not exist yet: compared by name
     with pytest.raises(MatcError) as e:
-        package_problems("--gltf", str(tmp_path / "sub" / ".." / "x.gltf"), maps)
+        package_problems(Package("gltf", str(tmp_path / "sub" / ".." / "x.gltf")), maps)
     assert e.value.diagnostics[0].code == "E900" and "same file as" in e.value.diagnostics[0].message
     with pytest.raises(MatcError) as e:
-        package_problems("--mtlx", str(tmp_path / "a.mtlx"), {"albedo": str(tmp_path / "a.png")},
+        package_problems(Package("mtlx", str(tmp_path / "a.mtlx")), {"albedo": str(tmp_path / "a.png")},
                          inputs=[str(tmp_path / "a.mtlx")])
     assert "an input of this run" in e.value.diagnostics[0].message
 
@@ -380,7 +380,7 @@ def test_unwritable_directory(tmp_path):
     locked.mkdir()
     locked.chmod(0o500)
     try:
-        assert "not writable" in _refused("--gltf", locked / "m.gltf", ts, "E900")
+        assert "not writable" in _refused("gltf", locked / "m.gltf", ts, "E900")
     finally:
         locked.chmod(0o700)
 

@@ -87,7 +87,8 @@ def run_bake(target: Target, root: str, *, place: Optional[Callable[[str], str]]
                              height_range=o.get("height_range", "normalized"))
     # the maps' pattern: the target's own {map}, everything else as it is
     pattern = _escaped(place(in_root(root, target.pattern))).replace("{{map}}", "{map}")
-    packages = {kind: _escaped(place(in_root(root, path))) for kind, path in target.packages}
+    # each package named by its manifest key in messages ('gltf'), not by matc bake's option
+    packages = [api.Package(kind, _escaped(place(in_root(root, path))), f"'{kind}'") for kind, path in target.packages]
     res = api.bake_set(source, pattern, maps=[m for m, _ in target.set_maps],
                        materials=[target.material] if target.material else None, settings=settings,
                        map_options=map_options, context=context, packages=packages, preset=o.get("preset"))
@@ -109,7 +110,7 @@ def set_maps(wanted, kinds, material, side: str, preset: Optional[str] = None) -
     lobes = surface_lobes(material, side) if material is not None else frozenset()
     asked = list(dict.fromkeys([*wanted, *(PRESETS[preset].maps_for(bumpy, "transmission" in lobes)
                                            if preset else ())]))
-    return with_package_maps(tuple(asked), [f"--{k}" for k in kinds], bumpy, lobes)
+    return with_package_maps(tuple(asked), kinds, bumpy, lobes)
 
 
 def scratch_place(scratch: str) -> Callable[[str], str]:

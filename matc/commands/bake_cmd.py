@@ -124,7 +124,9 @@ def command(file, out, materials, label, maps, normal_strength, normal_conventio
     """
     width, height = size
     label_given = click.get_current_context().get_parameter_source("label") != click.core.ParameterSource.DEFAULT
-    packages = {kind: path for kind, path in (("gltf", gltf), ("mtlx", mtlx)) if path is not None}
+    # the option gives the kind; its messages name the option, as the user spelled it
+    packages = [api.Package(kind, path, f"--{kind}") for kind, path in (("gltf", gltf), ("mtlx", mtlx))
+                if path is not None]
     _refuse_mixed(maps or preset or (), packages, label_given, shrink_constant, materials)
     _refuse_convention(preset, normal_convention)
     settings = api.BakeSettings(label=label, side=side, width=width, height=height, samples=samples,
@@ -168,11 +170,11 @@ def _refuse_convention(preset, normal_convention: str) -> None:
                                f"{normal_convention} contradicts it")
 
 
-def _refuse_mixed(maps, packages: dict, label_given: bool, shrink_constant: bool, materials) -> None:
+def _refuse_mixed(maps, packages: list, label_given: bool, shrink_constant: bool, materials) -> None:
     """A usage error for options of a single bake given with a set's, or the reverse."""
     if (maps or packages) and (label_given or shrink_constant):
         what = ("--preset bakes a texture set" if isinstance(maps, str) else "--map bakes a texture set" if maps
-                else f"--{next(iter(packages))} packages a texture set")
+                else f"{packages[0].said} packages a texture set")
         raise click.UsageError(f"{what}; {'--label' if label_given else '--shrink-constant'}"
                                " is for a single output (bake a label as --map LABEL)")
     if not maps and not packages and len(materials) > 1:

@@ -95,19 +95,21 @@ def output_paths(pattern: str, materials: Sequence[str], maps: Sequence[str], fi
 
 
 def package_outputs(packages, materials: Sequence[str]) -> dict:
-    """material -> its (option, path) packages: each path a pattern that may
-    hold {material} (and must, for several materials); E901 otherwise."""
+    """material -> its packages (matc.backends.packages.Package), each of
+    ``packages`` with its pattern filled: a pattern may hold {material} (and
+    must, for several materials); E901 otherwise."""
     out: dict = {mat: [] for mat in materials}
-    for option, pattern in packages:
+    for package in packages:
+        pattern = package.path
         used = pattern_fields(pattern)
         if "map" in used:
-            raise MatcError([diag("E901", f"{option} '{display(pattern)}': a package holds every map; "
+            raise MatcError([diag("E901", f"{package.said} '{display(pattern)}': a package holds every map; "
                                           "its name may hold {material}, not {map}")])
         if len(materials) > 1 and "material" not in used:
-            raise MatcError([diag("E901", f"{option}: {len(materials)} materials ({', '.join(materials)}) would "
-                                          f"all be packaged in '{display(pattern)}'; put {{material}} in it")])
+            raise MatcError([diag("E901", f"{package.said}: {len(materials)} materials ({', '.join(materials)}) "
+                                          f"would all be packaged in '{display(pattern)}'; put {{material}} in it")])
         for mat in materials:
-            out[mat].append((option, pattern.format(material=file_name_part(mat))))
+            out[mat].append(dataclasses.replace(package, path=pattern.format(material=file_name_part(mat))))
     return out
 
 
@@ -172,13 +174,13 @@ class SetLayout:
     there is replaced, not followed; matc-bake(1), FILES AND COLOUR)."""
     maps_of: dict                       # material -> [map]
     paths: Optional[dict]               # (material, map) -> file; None: to arrays
-    packaged: dict                      # material -> [(option, path)]
+    packaged: dict                      # material -> [Package]
     follow_maps: bool = True
     follow_package: dict = field(default_factory=dict)
 
     def outputs(self) -> list:
         """Every file of the run, maps and packages of every material."""
-        return [*(self.paths or {}).values(), *(path for pkgs in self.packaged.values() for _, path in pkgs)]
+        return [*(self.paths or {}).values(), *(p.path for pkgs in self.packaged.values() for p in pkgs)]
 
     def files_of(self, material: str) -> Optional[dict]:
         if self.paths is None:
@@ -186,19 +188,28 @@ class SetLayout:
         return {m: self.paths[(material, m)] for m in self.maps_of[material]}
 
 
-def package_options(packages) -> tuple:
-    """``packages``, the library's mapping {"gltf": path, "mtlx": path}, as
-    the run's (option, path) pairs.  Pairs of the command line's options
-    ([("--gltf", path)]) are refused: that spelling is the command's, not the
-    library's (issue 21)."""
+def package_requests(packages) -> tuple:
+    """``packages`` as the run's Packages (matc.backends.packages): the
+    library's mapping {"gltf": path, "mtlx": path} (its messages name
+    packages["gltf"]), or Packages that name themselves in their caller's
+    words (matc bake's --gltf, a build manifest's 'gltf').  Pairs of the
+    command line's options ([("--gltf", path)]) are refused: that spelling
+    is the command's, not the library's (issue 21)."""
+    from matc.backends.packages import KINDS, Package
     if not packages:
         return ()
-    if not isinstance(packages, Mapping):
+    if isinstance(packages, Mapping):
+        got = tuple(Package(kind, path) for kind, path in packages.items() if path is not None)
+    else:
+        got = tuple(packages)
+    if not all(isinstance(p, Package) for p in got):
         raise MatcError([diag("E901", 'packages is a mapping of kind to file: {"gltf": path, "mtlx": path}')])
-    bad = [k for k in packages if k not in ("gltf", "mtlx")]
+    bad = [p.kind for p in got if p.kind not in KINDS]
     if bad:
         raise MatcError([diag("E901", f"unknown package kind '{display(str(bad[0]))}': gltf or mtlx")])
-    return tuple((f"--{kind}", path) for kind, path in packages.items() if path is not None)
+    if len({p.kind for p in got}) < len(got):
+        raise MatcError([diag("E901", "one package of each kind: gltf, mtlx")])
+    return got
 
 
 def _check_request(maps: list, packages: tuple, map_options, settings, chosen=None) -> None:
@@ -220,7 +231,7 @@ def set_layout(pattern: Optional[str], mats: list, maps: list, packages: tuple, 
     the packages'."""
     from matc.backends.packages import usage, with_package_maps
     from matc.run.pbr import surface_lobes
-    kinds = [option for option, _ in packages]
+    kinds = [p.kind for p in packages]
 
     def wanted(m) -> list:
         lobes = surface_lobes(m, side)
@@ -235,7 +246,7 @@ def set_layout(pattern: Optional[str], mats: list, maps: list, packages: tuple, 
     paths = output_paths(pattern, [m.name for m in mats], list(dict.fromkeys(sum(maps_of.values(), []))),
                          chosen.file_part if chosen else None)
     return SetLayout(maps_of, paths, packaged, follow_maps=not pattern_fields(pattern),
-                     follow_package={option: not pattern_fields(name) for option, name in packages})
+                     follow_package={p.kind: not pattern_fields(p.path) for p in packages})
 
 
 def single_layout(out: Optional[str], mat, label: str, follow_links: bool) -> SetLayout:
@@ -298,7 +309,7 @@ class SetRequest:
     view: Optional[str] = None
     input_format: Optional[str] = None
     progress: Optional[Callable[[str, int, int], None]] = None
-    packages: tuple = ()                # (option, path)
+    packages: tuple = ()                # matc.backends.packages.Package
     chosen: Optional[object] = None     # the preset (matc.run.presets)
     single: bool = False                # a --label bake: exactly one material, ``out`` not a pattern
     follow_links: bool = True           # single: False for a name made of a pattern (matc build)
@@ -368,8 +379,8 @@ def _bake_plans(got: BakedSet, req: SetRequest, plans: list, layout: SetLayout, 
             got.pixels[mat.name] = baked.pixels
             continue
         written.append(baked.written)
-        for option, path in layout.packaged[mat.name]:
-            write_package(option, path, baked.written, follow_links=layout.follow_package[option])
+        for package in layout.packaged[mat.name]:
+            write_package(package, baked.written, follow_links=layout.follow_package[package.kind])
         note = seam_note(baked.written) if layout.packaged[mat.name] else None
         if note is not None:
             got.diagnostics.append(diag("N722", note))
@@ -393,14 +404,15 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
              materials: Optional[Sequence[str]] = None, settings=None, map_options=None,
              context: Optional[ContextOptions] = None, normal: Optional[str] = None,
              view: Optional[str] = None, input_format: Optional[str] = None,
-             progress: Optional[Callable[[str, int, int], None]] = None, packages: Optional[Mapping] = None,
+             progress: Optional[Callable[[str, int, int], None]] = None, packages=None,
              preset: Optional[str] = None) -> BakedSet:
     """Bake the texture set ``maps`` (matc-bake(1), MAPS) of ``source``'s
     ``materials`` (None: every material) to the files ``pattern`` names
     ({material}, {map}) or, when ``pattern`` is None, to ``BakedSet.pixels``.
     ``settings`` is a matc.engines.bands.BakeSettings (its label and
     shrink_constant are not used), ``map_options`` a matc.run.maps.MapOptions.
-    ``packages``: {"gltf": "a.gltf", "mtlx": "{material}.mtlx"}, written of
+    ``packages``: {"gltf": "a.gltf", "mtlx": "{material}.mtlx"} (or
+    matc.Package objects, which messages name as their caller does), written of
     each material's set after it (matc.backends.packages); the maps they are
     made of are baked too, and everything they would refuse is refused before
     the first pixel.  ``preset`` ("unreal"...; matc.run.presets) adds the
@@ -415,7 +427,7 @@ def bake_set(source, pattern: Optional[str] = None, *, maps: Sequence[str] = ("c
             from matc.run.presets import preset as find_preset
             chosen = find_preset(preset)
             map_options = dataclasses.replace(map_options, normal_convention=chosen.normal_convention)
-        wrapped = package_options(packages)
+        wrapped = package_requests(packages)
     except MatcError as e:
         return BakedSet(diagnostics=list(e.diagnostics))
     return run_request(source, SetRequest(pattern, tuple(maps), materials, settings or BakeSettings(), map_options,

@@ -12,34 +12,34 @@ leaves no file; and by the writer itself, on the maps that were written.
 from __future__ import annotations
 
 from matc.backends.packages.needs import (
-    ALWAYS, BASE_COLOURS, GLTF_IMAGE_SUFFIXES, HEIGHT_MAX, HEIGHT_MIN, HEIGHT_RANGE, NORMAL_CONVENTION, SUFFIXES,
-    TILEABLE, WHERE_DISPLACED, WHERE_LOBES, base_colour, check_packages, constant, height_span, map_problems,
-    needed_maps, package_kind, package_kind_of, package_problems, relative_reference, seam_note, set_problems,
-    tileable, uri_reference, usage, with_package_maps)
+    ALWAYS, BASE_COLOURS, GLTF_IMAGE_SUFFIXES, HEIGHT_MAX, HEIGHT_MIN, HEIGHT_RANGE, KINDS, NORMAL_CONVENTION,
+    SUFFIXES, TILEABLE, WHERE_DISPLACED, WHERE_LOBES, Package, PackageKind, base_colour, check_packages, constant,
+    file_kind, height_span, map_problems, needed_maps, package_problems, relative_reference, seam_note,
+    set_problems, tileable, uri_reference, usage, with_package_maps)
 
 __all__ = [
-    "ALWAYS", "BASE_COLOURS", "GLTF_IMAGE_SUFFIXES", "HEIGHT_MAX", "HEIGHT_MIN", "HEIGHT_RANGE",
-    "NORMAL_CONVENTION", "SUFFIXES", "TILEABLE", "WHERE_DISPLACED", "WHERE_LOBES", "base_colour", "check_packages",
-    "constant", "height_span", "map_problems", "needed_maps", "package_kind", "package_kind_of", "package_problems",
-    "relative_reference", "seam_note", "set_problems", "tileable", "uri_reference", "usage", "with_package_maps",
-    "package_bytes", "write_package"]
+    "ALWAYS", "BASE_COLOURS", "GLTF_IMAGE_SUFFIXES", "HEIGHT_MAX", "HEIGHT_MIN", "HEIGHT_RANGE", "KINDS",
+    "NORMAL_CONVENTION", "SUFFIXES", "TILEABLE", "WHERE_DISPLACED", "WHERE_LOBES", "Package", "PackageKind",
+    "base_colour", "check_packages", "constant", "file_kind", "height_span", "map_problems", "needed_maps",
+    "package_problems", "relative_reference", "seam_note", "set_problems", "tileable", "uri_reference", "usage",
+    "with_package_maps", "package_bytes", "write_package"]
 
 
-def package_bytes(option: str, path: str, texture_set) -> bytes:
-    """The bytes of the package at ``path`` (its kind from ``option`` and the suffix)."""
-    kind = package_kind(option, path)
+def package_bytes(package: Package, texture_set) -> bytes:
+    """The bytes of ``package`` (what it is from its kind and its file's suffix)."""
+    kind = file_kind(package)
     if kind == "mtlx":
         from matc.backends.packages.mtlx import mtlx_document
-        return mtlx_document(texture_set, path)
+        return mtlx_document(texture_set, package)
     from matc.backends.packages.gltf import glb_asset, gltf_asset
-    return gltf_asset(texture_set, path) if kind == "gltf" else glb_asset(texture_set)
+    return gltf_asset(texture_set, package) if kind == "gltf" else glb_asset(texture_set, package)
 
 
-def write_package(option: str, path: str, texture_set, *, follow_links: bool = True) -> None:
+def write_package(package: Package, texture_set, *, follow_links: bool = True) -> None:
     """Check, make and atomically write one package (one file: a .gltf's buffer
     is a data URI inside it, so the asset appears whole or not at all).
     ``follow_links`` False for a name made of a pattern (matc.system.atomic)."""
     from matc.system.atomic import write_atomic
-    package_problems(option, path, {m.map: m.path for m in texture_set.maps},
+    package_problems(package, {m.map: m.path for m in texture_set.maps},
                      {m.map: m.metadata for m in texture_set.maps})
-    write_atomic(path, package_bytes(option, path, texture_set), follow_links=follow_links)
+    write_atomic(package.path, package_bytes(package, texture_set), follow_links=follow_links)

@@ -44,8 +44,8 @@ import numpy as np
 from matc.version import __version__
 from matc.diagnostics import MatcError, diag
 from matc.display import display_path
-from matc.backends.packages.needs import (DEFAULT_IOR, IOR, KTX2_SUFFIX, base_colour, constant, set_problems,
-                                          tileable, uri_reference)
+from matc.backends.packages.needs import (DEFAULT_IOR, IOR, KTX2_SUFFIX, Package, base_colour, constant,
+                                          set_problems, tileable, uri_reference)
 
 # glTF's enumerations (the specification's values).
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
@@ -114,9 +114,9 @@ def _number(x):
     return int(x) if isinstance(x, np.integer) else float(x)
 
 
-def _document(texture_set, image_of) -> tuple[dict, _Buffer]:
+def _document(texture_set, package: Package, image_of) -> tuple[dict, _Buffer]:
     """The asset as JSON data and its buffer; ``image_of(buffer, map)`` gives the image object of a map."""
-    set_problems("--gltf", texture_set)
+    set_problems(package, texture_set)
     normal = texture_set.get("normal")
     buf = _Buffer()
     primitive = {"indices": buf.accessor(np.array(TRIANGLE_INDICES, np.uint16), UNSIGNED_SHORT,
@@ -188,16 +188,17 @@ def _finish(doc: dict, buf: _Buffer, buffer: dict) -> dict:
             "accessors": buf.accessors}
 
 
-def gltf_asset(texture_set, path: str) -> bytes:
-    """The .gltf at ``path``: JSON, images by URI relative to it, the buffer a data URI."""
+def gltf_asset(texture_set, package: Package) -> bytes:
+    """The .gltf at ``package.path``: JSON, images by URI relative to it, the buffer a data URI."""
     def by_uri(buf, m):
-        return {"name": m.map, "uri": uri_reference(m.path, path), "mimeType": MIME[Path(m.path).suffix.lower()]}
-    doc, buf = _document(texture_set, by_uri)
+        return {"name": m.map, "uri": uri_reference(m.path, package.path),
+                "mimeType": MIME[Path(m.path).suffix.lower()]}
+    doc, buf = _document(texture_set, package, by_uri)
     data_uri = "data:application/octet-stream;base64," + base64.b64encode(bytes(buf.data)).decode("ascii")
     return (json.dumps(_finish(doc, buf, {"uri": data_uri}), indent=2) + "\n").encode("utf-8")
 
 
-def glb_asset(texture_set) -> bytes:
+def glb_asset(texture_set, package: Package) -> bytes:
     """A .glb: the JSON and one binary chunk holding the buffer and every image."""
     def embedded(buf, m):
         try:
@@ -207,7 +208,7 @@ def glb_asset(texture_set) -> bytes:
                                           f"{e.strerror or e}")]) from None
         return {"name": m.map, "bufferView": buf.view(data),
                 "mimeType": MIME[Path(m.path).suffix.lower()]}
-    doc, buf = _document(texture_set, embedded)
+    doc, buf = _document(texture_set, package, embedded)
     chunk_json = _pad4(json.dumps(_finish(doc, buf, {}), separators=(",", ":")).encode("utf-8"), b" ")
     chunk_bin = _pad4(bytes(buf.data))
     chunks = (struct.pack("<I4s", len(chunk_json), b"JSON") + chunk_json

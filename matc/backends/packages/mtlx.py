@@ -28,8 +28,8 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from matc.version import __version__
-from matc.backends.packages.needs import (DEFAULT_IOR, IOR, base_colour, constant, height_span, relative_reference,
-                                          set_problems, tileable)
+from matc.backends.packages.needs import (DEFAULT_IOR, IOR, Package, base_colour, constant, height_span,
+                                          relative_reference, set_problems, tileable)
 
 MATERIALX_VERSION = "1.39"
 LINEAR_SUFFIXES = (".exr",)
@@ -81,9 +81,10 @@ def _lobes(texture_set, image) -> list:
     return got
 
 
-def mtlx_document(texture_set, path: str) -> bytes:
-    """The document at ``path`` (file names relative to it), as UTF-8 XML."""
-    set_problems("--mtlx", texture_set)
+def mtlx_document(texture_set, package: Package) -> bytes:
+    """The document at ``package.path`` (file names relative to it), as UTF-8 XML."""
+    set_problems(package, texture_set)
+    path = package.path
     base = node_name(texture_set.material)
     address = "periodic" if tileable(texture_set) else "clamp"
     lines: list = []

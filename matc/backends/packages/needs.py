@@ -6,12 +6,16 @@ from __future__ import annotations
 
 import os
 import urllib.parse
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Optional
+from typing import Literal, Mapping, Optional
 
 from matc.diagnostics import MatcError, diag
 from matc.display import display_path, unsafe
 
+#: The kinds of package: a glTF 2.0 asset, a MaterialX document.
+PackageKind = Literal["gltf", "mtlx"]
+KINDS: tuple = ("gltf", "mtlx")
 #: Which file names make which package.
 SUFFIXES = {"gltf": (".gltf", ".glb"), "mtlx": (".mtlx",)}
 #: The maps each package is made of: base colour always; the normal (and, for
@@ -39,6 +43,22 @@ HEIGHT_RANGE = "matc:height_range"                # "normalized" (from [min, max
 HEIGHT_MIN, HEIGHT_MAX = "matc:height_min", "matc:height_max"
 IOR = "matc:ior"                                  # a transmission map's refraction index
 DEFAULT_IOR = 1.5                                 # glTF's and standard_surface's own
+
+
+@dataclass(frozen=True)
+class Package:
+    """A package a run writes: its ``kind``, its file (in a set's run, a
+    pattern that may hold {material}) and ``named``, what its messages call
+    it: the caller's own word for it (matc bake's option --gltf, a build
+    manifest's key 'gltf'), by default the library's argument,
+    packages["gltf"].  Nothing below the commands spells an option."""
+    kind: PackageKind
+    path: str
+    named: str = ""
+
+    @property
+    def said(self) -> str:
+        return self.named or f'packages["{self.kind}"]'
 
 
 def _said_tileable(m) -> bool:
@@ -84,12 +104,12 @@ def needed_maps(kind: str, displaced: bool, lobes=()) -> tuple:
     return tuple(dict.fromkeys([*(lobed or ALWAYS), *(WHERE_DISPLACED[kind] if displaced else ())]))
 
 
-def with_package_maps(maps, options, displaced: bool, lobes=()) -> tuple:
-    """``maps`` (asked for) and, after them, those the packages of ``options``
-    ("--gltf", "--mtlx") are made of that were not asked for."""
+def with_package_maps(maps, kinds, displaced: bool, lobes=()) -> tuple:
+    """``maps`` (asked for) and, after them, those the packages of ``kinds``
+    ("gltf", "mtlx") are made of that were not asked for."""
     wanted = list(maps)
-    for option in options:
-        wanted += [m for m in needed_maps(package_kind_of(option), displaced, lobes) if m not in wanted]
+    for kind in kinds:
+        wanted += [m for m in needed_maps(kind, displaced, lobes) if m not in wanted]
     return tuple(wanted)
 
 
@@ -107,53 +127,51 @@ def usage(message: str) -> MatcError:
     return MatcError([diag("E901", message)])
 
 
-def package_kind_of(option: str) -> str:
-    return "gltf" if option == "--gltf" else "mtlx"
-
-
-def package_kind(option: str, path: str) -> str:
-    """"gltf", "glb" or "mtlx" for ``path`` given to ``option``; E901 for another suffix."""
-    kind = package_kind_of(option)
-    suffix = Path(path).suffix.lower()
+def file_kind(package: Package) -> str:
+    """"gltf", "glb" or "mtlx": what ``package``'s file is; E901 for a suffix its kind has not."""
+    kind = package.kind
+    suffix = Path(package.path).suffix.lower()
     if suffix not in SUFFIXES[kind]:
-        raise usage(f"{option} {display_path(path)}: the package must end in {' or '.join(SUFFIXES[kind])}")
+        raise usage(f"{package.said} {display_path(package.path)}: the package must end in "
+                    f"{' or '.join(SUFFIXES[kind])}")
     return "glb" if suffix == ".glb" else kind
 
 
-def map_problems(option: str, maps: Mapping[str, str], metadata: Mapping[str, Mapping] = {}) -> None:
+def map_problems(package: Package, maps: Mapping[str, str], metadata: Mapping[str, Mapping] = {}) -> None:
     """Refuse (E901) a set of ``maps`` (map name -> its file; ``metadata``: map
-    name -> what its file records) that the package ``option`` names cannot
-    be made of: no base colour, an image glTF cannot hold, a DirectX normal
-    map (glTF and MaterialX's normalmap both read +Y)."""
-    kind = package_kind_of(option)
+    name -> what its file records) that ``package`` cannot be made of: no
+    base colour, an image glTF cannot hold, a DirectX normal map (glTF and
+    MaterialX's normalmap both read +Y)."""
+    kind, said = package.kind, package.said
     if not any(m in maps for m in BASE_COLOURS):
-        raise usage(f"{option}: the package's base colour is the base_color or the albedo map, and the bake "
+        raise usage(f"{said}: the package's base colour is the base_color or the albedo map, and the bake "
                     "writes neither")
     if kind == "gltf":
         for name, written in maps.items():
             if Path(written).suffix.lower() not in GLTF_IMAGE_SUFFIXES:
-                raise usage(f"--gltf: glTF 2.0 images are PNG or JPEG, or KTX2 through KHR_texture_basisu; the "
+                raise usage(f"{said}: glTF 2.0 images are PNG or JPEG, or KTX2 through KHR_texture_basisu; the "
                             f"{name} map is {display_path(written)} (bake it to .png or .ktx2)")
     else:
         for name, written in maps.items():
             if Path(written).suffix.lower() == KTX2_SUFFIX:
-                raise usage(f"--mtlx: MaterialX renderers read images through OpenImageIO and the like, which do "
+                raise usage(f"{said}: MaterialX renderers read images through OpenImageIO and the like, which do "
                             f"not read KTX2; the {name} map is {display_path(written)} (bake it to .png or .exr)")
     convention = str(metadata.get("normal", {}).get(NORMAL_CONVENTION, "opengl"))
     if convention.lower() != "opengl":
-        raise usage(f"{option}: the package reads OpenGL (+Y) normal maps, and the normal map is {convention} "
+        raise usage(f"{said}: the package reads OpenGL (+Y) normal maps, and the normal map is {convention} "
                     "(bake it with the opengl convention)")
 
 
-def package_problems(option: str, path: str, maps: Mapping[str, str], metadata: Mapping[str, Mapping] = {},
+def package_problems(package: Package, maps: Mapping[str, str], metadata: Mapping[str, Mapping] = {},
                      inputs=()) -> None:
-    """Refuse (MatcError) a package at ``path`` made of ``maps`` before anything
+    """Refuse (MatcError) ``package`` made of ``maps`` before anything
     is written: a wrong suffix (E901), a path that is an input or one of the
     maps (E900, atomic.guard_outputs: links followed, so before any of them
     exists), a directory that is missing or not writable (E900), then what
     :func:`map_problems` refuses."""
     from matc.system.atomic import guard_outputs, write_error
-    kind = package_kind(option, path)
+    path = package.path
+    kind = file_kind(package)
     guard_outputs([*maps.values(), path], inputs)
     directory = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(directory):
@@ -163,7 +181,7 @@ def package_problems(option: str, path: str, maps: Mapping[str, str], metadata: 
     if kind != "glb":
         for written in maps.values():
             relative_reference(written, path)
-    map_problems(option, maps, metadata)
+    map_problems(package, maps, metadata)
 
 
 def relative_reference(target: str, package: str) -> str:
@@ -186,19 +204,19 @@ def uri_reference(target: str, package: str) -> str:
     return urllib.parse.quote(relative_reference(target, package), safe="/")
 
 
-def set_problems(option: str, texture_set) -> None:
+def set_problems(package: Package, texture_set) -> None:
     """map_problems of the maps that were written."""
-    map_problems(option, {m.map: m.path for m in texture_set.maps}, {m.map: m.metadata for m in texture_set.maps})
+    map_problems(package, {m.map: m.path for m in texture_set.maps}, {m.map: m.metadata for m in texture_set.maps})
 
 
 def check_packages(packages, maps: Mapping[str, str], metadata: Mapping[str, Mapping] = {}, inputs=()) -> None:
-    """package_problems for each (option, path) of ``packages``, after
+    """package_problems for each :class:`Package` of ``packages``, after
     atomic.guard_outputs of them all with the maps (two packages that are
     one file, a package over a map or an input).  A caller with several
     sets guards every set's outputs at once first (matc.run.set_run)."""
     from matc.system.atomic import guard_outputs
-    for option, path in packages:
-        package_kind(option, path)
-    guard_outputs([*maps.values(), *(path for _, path in packages)], inputs)
-    for option, path in packages:
-        package_problems(option, path, maps, metadata, inputs)
+    for package in packages:
+        file_kind(package)
+    guard_outputs([*maps.values(), *(p.path for p in packages)], inputs)
+    for package in packages:
+        package_problems(package, maps, metadata, inputs)
