@@ -67,6 +67,30 @@ def test_first_build_makes_every_target_and_records_what_it_read(tmp_path):
     assert set(rec["outputs"]["out/alone/alone_color_8x4.png"]["inputs"]) == {"materials/alone.mat"}
 
 
+@pytest.mark.skipif(os.name != "posix", reason="FIFOs and device nodes")
+@pytest.mark.parametrize("kind, says", [("fifo", "a FIFO (named pipe), not a regular file"),
+                                        ("zero", "a character device, not a regular file"),
+                                        ("huge", "larger than 256 MiB, the most matc reads")])
+def test_a_record_that_is_no_file_is_refused_not_waited_on(tmp_path, kind, says):
+    """A FIFO with no writer, a scratch copy of /dev/zero or a 10 GB sparse file where the build's
+    record is: E900 at once, through the one bounded reader, nothing built and the file left as it
+    is (it was taken for an empty record, or read whole: a hang or all of memory)."""
+    from robust_support import make_device, make_fifo, make_sparse, run_guarded
+    lib = _library(tmp_path, MANIFEST.replace('"16", "8x4"', '"4"').replace('"exr", "png"', '"png"'))
+    record = lib / "out" / ".matc-build.json"
+    record.parent.mkdir()
+    made = {"fifo": make_fifo, "zero": lambda p: make_device(p, "zero"),
+            "huge": lambda p: make_sparse(p, 10 << 30)}[kind](record)
+    if made is None:
+        pytest.skip(f"cannot make a {kind} here")
+    before = record.lstat()
+    r = run_guarded(["build", "-j", "1"], cwd=lib, timeout=30)
+    assert r.status == 2, (r.status, r.escaped, r.text)
+    assert "[E900]" in r.text and says in r.text and "this build's record" in r.text, r.text
+    assert os.listdir(lib / "out") == [".matc-build.json"]
+    assert (record.lstat().st_mode, record.lstat().st_ino) == (before.st_mode, before.st_ino)
+
+
 def test_a_built_file_is_what_matc_bake_writes(tmp_path):
     lib = _library(tmp_path)
     assert build(str(lib / "matc.toml"), jobs=1).exit_status() == 0

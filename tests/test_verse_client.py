@@ -468,6 +468,50 @@ def test_a_config_file_others_can_read_is_refused(verse_host, tmp_path):
     assert ("connect", "u") in verse_host.events
 
 
+def _within(call, seconds: float = 60):
+    """What ``call()`` returned or raised, asserting that it came back within ``seconds`` (not a hang)."""
+    import threading
+    got: list = []
+
+    def run():
+        try:
+            got.append(call())
+        except BaseException as e:      # noqa: BLE001 - handed back to the test
+            got.append(e)
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    t.join(seconds)
+    assert not t.is_alive(), f"still waiting after {seconds} s"
+    return got[0]
+
+
+@pytest.mark.skipif(os.name != "posix", reason="FIFOs and POSIX modes")
+@pytest.mark.parametrize("kind, says", [("fifo", "a FIFO (named pipe), not a regular file"),
+                                        ("zero", "a character device, not a regular file"),
+                                        ("huge", "larger than 16 MiB, the most matc reads"),
+                                        ("directory", "a directory, not a regular file")])
+def test_a_credentials_file_that_is_no_file_is_refused_not_waited_on(tmp_path, monkeypatch, kind, says):
+    """A private FIFO with no writer, a scratch copy of /dev/zero, a 10 GB sparse file or a directory
+    at the config's path: E945 at once, through the one bounded reader, never a wait or the file read
+    into memory."""
+    from robust_support import make_device, make_fifo, make_sparse
+    from matc.verse.credentials import credentials
+    from matc.verse.transport import VerseError
+    conf = tmp_path / "verse.toml"
+    made = {"fifo": lambda: make_fifo(conf), "zero": lambda: make_device(conf, "zero"),
+            "huge": lambda: make_sparse(conf, 10 << 30), "directory": lambda: conf.mkdir() or conf}[kind]()
+    if made is None:
+        pytest.skip(f"cannot make a {kind} here")
+    conf.chmod(0o700 if kind == "directory" else 0o600)     # private: past the mode check, to the reader
+    monkeypatch.setenv("MATC_VERSE_CONFIG", str(conf))
+    monkeypatch.delenv("MATC_VERSE_USER", raising=False)
+    monkeypatch.delenv("MATC_VERSE_PASSWORD", raising=False)
+    got = _within(lambda: credentials("localhost:4950"))
+    assert isinstance(got, VerseError), got
+    (d,) = got.diagnostics
+    assert d.code == "E945" and str(conf) in d.message and says in d.message, d.message
+
+
 @pytest.mark.parametrize("mode", ["malformed", "huge_ids", "unrepresentable"])
 def test_hostile_server_data_is_a_diagnostic(verse_host, mode, tmp_path):
     verse_host.create_material("evil")

@@ -138,12 +138,23 @@ class Record:
 
     @classmethod
     def load(cls, path: str) -> "Record":
-        """The record at ``path``; an absent or unreadable one is empty (every target stale)."""
+        """The record at ``path``; an absent one, or one that is not a record
+        (not JSON, another format), is empty: every target stale.  It is read
+        by the one bounded reader (matc.system.inputs.read_file, data-sized):
+        a FIFO, a device or a huge file there is refused (E900) before the
+        build waits on it or fills memory, not taken for an empty record."""
+        from matc.diagnostics import MatcError, diag
+        from matc.limits import MAX_DATA_BYTES
+        from matc.system.inputs import ReadError, read_file
         try:
-            data = json.loads(Path(path).read_text("utf-8"))
+            data = json.loads(read_file(path, MAX_DATA_BYTES).decode("utf-8"))
             if data.get("format") == FORMAT and isinstance(data.get("outputs"), dict):
                 return cls(path, data["outputs"])
-        except (OSError, ValueError, AttributeError):
+        except ReadError as e:
+            if os.path.exists(path):        # absent (a dangling link too): a first build
+                raise MatcError([diag("E900", f"{e}; it is this build's record (remove it, and every target is "
+                                              "remade)")]) from None
+        except (ValueError, AttributeError):
             pass
         return cls(path, {})
 

@@ -16,6 +16,8 @@ import sys
 from pathlib import Path
 from typing import Optional
 
+from matc.limits import MAX_TEXT_BYTES
+from matc.system.inputs import ReadError, read_file
 from matc.verse.transport import fail
 
 ENV_USER, ENV_PASSWORD, ENV_CONFIG = "MATC_VERSE_USER", "MATC_VERSE_PASSWORD", "MATC_VERSE_CONFIG"
@@ -41,9 +43,11 @@ def _from_config(server: str) -> tuple[Optional[str], Optional[str]]:
         import tomllib
     except ImportError:         # pragma: no cover - Python < 3.11
         import tomli as tomllib
-    try:
-        data = tomllib.loads(path.read_text("utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+    try:        # through the one bounded reader: a FIFO, a device or a huge file is refused, not waited on
+        data = tomllib.loads(read_file(str(path), MAX_TEXT_BYTES).decode("utf-8"))
+    except ReadError as e:
+        raise fail("E945", f"the Verse credentials file: {e}")
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
         raise fail("E945", f"{path}: cannot read the Verse credentials file: {e}")
     section = data.get("servers", {}).get(server, {}) if isinstance(data.get("servers"), dict) else {}
     if not isinstance(section, dict):
