@@ -16,7 +16,7 @@ from matc.ir import fragments as ir
 from matc.diagnostics import MatcError
 from matc.frontend.format import format_source
 from matc.frontend.loader import load_source
-from matc.frontend.parser import _parser
+from matc.frontend.parser import lex
 
 ROOT = Path(__file__).resolve().parents[1]
 PROGRAMS = sorted((ROOT / "matc" / "data" / "stdlib_materials").glob("*.mat")) + sorted((ROOT / "tests" / "golden").rglob("*.mat"))
@@ -144,7 +144,7 @@ def test_deep_expressions_format():
 
 
 def _tokens(text: str) -> list[str]:
-    return [str(t) for t in _parser().lex(text, dont_ignore=True) if t.type not in ("WS", "COMMENT")]
+    return [str(t) for t in lex(text) if t.type not in ("WS", "COMMENT")]
 
 
 _NO_COMMENTS = [p for p in PROGRAMS]
@@ -205,7 +205,7 @@ def test_comments_anywhere_survive_and_formatting_is_idempotent(path, rnd):
     """Comments dropped into random gaps between tokens: all kept, the tree and
     the graph unchanged, and a second fmt changes nothing."""
     text = path.read_text(encoding="utf-8")
-    toks = [t for t in _parser().lex(text, dont_ignore=True) if t.type not in ("WS",)]
+    toks = [t for t in lex(text) if t.type not in ("WS",)]
     out, n = [], 0
     for t in toks:
         if t.type == "COMMENT":
@@ -281,7 +281,7 @@ def test_piece_by_piece_is_the_whole_layout(text):
 @given(st.sampled_from(PROGRAMS), st.randoms(use_true_random=False))
 def test_piece_by_piece_with_comments_and_blank_lines_anywhere(path, rnd):
     from matc.frontend.format_pieces import format_by_pieces
-    toks = [t for t in _parser().lex(path.read_text(encoding="utf-8"), dont_ignore=True) if t.type != "WS"]
+    toks = [t for t in lex(path.read_text(encoding="utf-8")) if t.type != "WS"]
     out = []
     for n, t in enumerate(toks):
         if rnd.random() < 0.2:

@@ -107,13 +107,14 @@ def test_the_fast_parse_is_lark_s_parse(seed, monkeypatch):
     def toks(got):
         return [(t.type, str(t), t.start_pos, t.line, t.column, t.end_line, t.end_column, t.end_pos) for t in got]
     lexed = 0
+    lark = P._Parser().lark
     for t in cases:
         try:
-            fast_toks = toks(lex_all(P._parser(), t))
+            fast_toks = toks(lex_all(lark, t))
         except Unclean:
             continue
         lexed += 1
-        assert fast_toks == toks(P._parser().lex(t, dont_ignore=True)), t
+        assert fast_toks == toks(lark.lex(t, dont_ignore=True)), t
     assert lexed > len(cases) // 2
 
 

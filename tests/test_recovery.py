@@ -199,13 +199,14 @@ def test_accepts_agrees_with_lark_at_every_error(text):
         seen.append(e)
         return e.token.type != "$END"
 
-    P._NESTING.start()
+    p = P._Parser()
+    p.nesting.start()
     try:
-        P._parser().parse(text, on_error=check)
+        p.lark.parse(text, on_error=check)
     except Exception:   # an input that cannot be finished ends the parse; the checks ran before
         pass
     finally:
-        P._NESTING.active = False
+        p.done()
     assert seen
 
 

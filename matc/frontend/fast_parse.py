@@ -37,7 +37,8 @@ def parse_clean(parser: Lark, text: str, first_line: int = 1):
         raise Unclean() from e
 
 
-#: id(parser) -> (the parser, what _run reads of it); the parser is kept so its id stays its own
+#: id(parser) -> (the parser, what _run reads of it); the parser is kept so its id stays its own.
+#: As many as there are parsers (matc.frontend.parser keeps a few, and forgets one it lets go).
 _COMPILED: dict = {}
 
 
@@ -46,6 +47,13 @@ def _parts(parser: Lark):
     if got is None or got[0] is not parser:
         got = _COMPILED[id(parser)] = (parser, _compiled(parser))
     return got[1]
+
+
+def forget(parser: Lark) -> None:
+    """Let go of what was read of ``parser`` (it is not used again)."""
+    got = _COMPILED.get(id(parser))
+    if got is not None and got[0] is parser:
+        _COMPILED.pop(id(parser), None)
 
 
 def _compiled(parser: Lark):

@@ -72,13 +72,9 @@ class CommentPlacement:
 
     # ------------------------------------------------------------------ tokens
     def _lex(self):
-        from matc.frontend.fast_parse import Unclean, lex_all
-        from matc.frontend.parser import _parser
+        from matc.frontend.parser import lex
         pending: list[A.Comment] = []
-        try:
-            toks = lex_all(_parser(), self.text)
-        except Unclean:
-            toks = _parser().lex(self.text, dont_ignore=True)
+        toks = lex(self.text)
         for tok in toks:
             if tok.type == "WS":
                 continue

@@ -16,10 +16,12 @@ refused (E103) before it is opened, so an import cannot read
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import os
 import stat
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 from typing import Optional, Sequence
 
 from matc.diagnostics import Diagnostic, Note, dedupe, diag
@@ -204,29 +206,29 @@ def _parse_import(text: str, name: str):
     return got
 
 
-#: Texts that stand for files not saved yet, by real path (see unsaved_texts).
-_UNSAVED: dict[str, str] = {}
+#: Texts that stand for files not saved yet, by real path (see unsaved_texts):
+#: the block's own, in its context (its thread, its task), so two threads' or
+#: two tasks' blocks never see each other's texts.
+_UNSAVED: contextvars.ContextVar = contextvars.ContextVar("matc_unsaved_texts", default=MappingProxyType({}))
 
 
 @contextlib.contextmanager
 def unsaved_texts(texts: dict[str, str]):
     """While in this block an import of one of these files (real paths) reads
     the text given instead of the disk: lint --fix / --diff lints a set of
-    files that import each other as they will be, not as they were.  (One
-    block at a time: the command line's, never a server's threads.)"""
-    old = dict(_UNSAVED)
-    _UNSAVED.clear()
-    _UNSAVED.update(texts)
+    files that import each other as they will be, not as they were.  Only in
+    this context: another thread (or asyncio task) reads the disk."""
+    token = _UNSAVED.set(MappingProxyType(dict(texts)))
     try:
         yield
     finally:
-        _UNSAVED.clear()
-        _UNSAVED.update(old)
+        _UNSAVED.reset(token)
 
 
 def _read_import(real: str, name: str) -> tuple[Optional[str], list[Diagnostic]]:
-    if real in _UNSAVED:
-        return _UNSAVED[real], []
+    unsaved = _UNSAVED.get()
+    if real in unsaved:
+        return unsaved[real], []
     try:
         data = read_file(real, MAX_TEXT_BYTES)
     except ReadError as e:

@@ -18,6 +18,7 @@ not reported.
 from __future__ import annotations
 
 import re
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Optional
 
@@ -42,7 +43,7 @@ from matc.ir.fragments import Span
 from matc.limits import MAX_NESTING
 from matc.frontend import ast as A
 from matc.frontend.ast import ERROR_NAME
-from matc.frontend.fast_parse import Unclean, parse_clean
+from matc.frontend.fast_parse import Unclean, forget, parse_clean
 from matc.srgb import hex_to_linear
 
 GRAMMAR_NAME = "matc.lark"
@@ -71,7 +72,8 @@ _FILLER = {"NUMBER": "0", "STRING": '""'}
 
 
 class _Build(Transformer):
-    """Builds matc.frontend.ast nodes; ``file`` is set before each parse."""
+    """Builds matc.frontend.ast nodes; ``file`` is set before each parse
+    (each _Parser has one of its own)."""
 
     file = "<input>"
 
@@ -171,16 +173,6 @@ def _unquote(tok) -> str:
     return s.replace('\\"', '"').replace("\\\\", "\\")
 
 
-_BUILDER = _Build()
-# The lexer hands every comment token here as it skips it (one parse at a time).
-_COMMENTS: list = []
-
-
-def _keep_comment(tok):
-    _COMMENTS.append(tok)
-    return tok
-
-
 class _TooDeep(Exception):
     """Raised from the lexer at the token that nests past MAX_NESTING."""
 
@@ -194,7 +186,8 @@ class _Nesting:
     the run of minus signs just before the current token.  Only these grow
     the parser's stack (an operator chain is reduced as it goes), so checking
     them as each token is lexed bounds the parse's memory and refuses a too
-    deep input (E109) before any tree is built.  Active only inside parse().
+    deep input (E109) before any tree is built.  Active only inside parse()
+    (each _Parser has one of its own).
 
     It also tells a ramp point's parenthesised position from a call: directly
     inside a ramp block, a '(' after a name with white space (or a comment)
@@ -292,12 +285,10 @@ def _after_closing(text: str, at: int):
     return None
 
 
-_NESTING = _Nesting()
 # Every terminal but COMMENT (which does not end a run of minus signs).
 _WATCHED = ("NAME", "NUMBER", "STRING", "HEXCOLOR", "PLUS", "MINUS", "STAR", "SLASH", "LPAR", "RPAR",
             "LSQB", "RSQB", "LBRACE", "RBRACE", "COMMA", "COLON", "EQUAL", "IMPORT", "FN", "MATERIAL",
             "OUTPUT")
-_PARSER: Optional[Lark] = None
 #: How the grammar is analysed into its LALR table.  The table is generated
 #: into the package with these (matc/frontend/parser_table.py).
 TABLE_OPTIONS = {"parser": "lalr", "lexer": "basic", "maybe_placeholders": True}
@@ -306,8 +297,9 @@ TABLE_PATH = Path(__file__).with_name("lalr_table.json")
 
 class _Lines(LexerThread):
     """Lark's lexer thread, with lines counted from ``first_line`` (set by
-    parse before each parse): a declaration parsed on its own gets the line
-    numbers it has in its file (matc.frontend.chunks)."""
+    parse before each parse, on the subclass of its own that each _Parser
+    gives Lark): a declaration parsed on its own gets the line numbers it has
+    in its file (matc.frontend.chunks)."""
 
     first_line = 1
 
@@ -318,14 +310,85 @@ class _Lines(LexerThread):
         return thread
 
 
-def _parser() -> Lark:
-    global _PARSER
-    if _PARSER is None:
-        kw = dict(transformer=_BUILDER, propagate_positions=False, _plugins={"LexerThread": _Lines},
-                  lexer_callbacks={"COMMENT": _keep_comment, **{t: _NESTING.watch for t in _WATCHED}})
+class _Parser:
+    """A Lark parser and what its callbacks keep during one parse: the tree
+    builder's file, the nesting watch, the comments the lexer skips, the
+    first line.  Lark calls them from inside its loop, so they are this
+    object's, not the module's: a parse uses a _Parser nobody else is using
+    (_in_use), and two threads, or a parse within a parse, never share one.
+    The callbacks are bound when Lark is built, so a parse reads no
+    context variable per token: as quick as one module-wide parser was."""
+
+    def __init__(self, analyse: bool = False):
+        self.builder = _Build()
+        self.nesting = _Nesting()
+        self.comments: list = []
+        self.lines = type("_Lines", (_Lines,), {})
+        comments = self.comments
+
+        def keep_comment(tok):      # a closure, not a bound method: no cycle through self
+            comments.append(tok)
+            return tok
+        kw = dict(transformer=self.builder, propagate_positions=False, _plugins={"LexerThread": self.lines},
+                  lexer_callbacks={"COMMENT": keep_comment, **{t: self.nesting.watch for t in _WATCHED}})
         text = grammar_path().read_text(encoding="utf-8")
-        _PARSER = _from_table(text, kw) or Lark(text, **TABLE_OPTIONS, **kw)
-    return _PARSER
+        self.lark = (None if analyse else _from_table(text, kw)) or Lark(text, **TABLE_OPTIONS, **kw)
+
+    def start(self, text: str, file: str, first_line: int) -> None:
+        self.builder.file = file
+        self.lines.first_line = first_line
+        self.comments.clear()
+        self.nesting.start(text)
+
+    def done(self) -> None:
+        self.nesting.active = False
+        self.comments.clear()       # nothing of this parse stays behind in it
+
+
+#: The parsers no parse is using now (a few: one per parse running at once,
+#: at most _MOST_IDLE kept).  Not state of any parse: each is reset before
+#: its next (_Parser.start), so what one parse leaves in it no other reads.
+_IDLE: list = []
+_MOST_IDLE = 4
+
+
+@contextmanager
+def _in_use():
+    """A _Parser for this caller alone, given back afterwards.  list.pop and
+    list.append are atomic, so two threads never take the same one; a parse
+    that finds none idle builds one (from the packaged table: milliseconds)."""
+    try:
+        p = _IDLE.pop()
+    except IndexError:
+        p = _Parser()
+    try:
+        yield p
+    finally:
+        p.done()
+        if len(_IDLE) < _MOST_IDLE:
+            _IDLE.append(p)
+        else:
+            forget(p.lark)
+
+
+def lex(text: str, *, partial: bool = False) -> list:
+    """Every token of ``text`` as Lark's lexer gives them, white space and
+    comments included, lines counted from 1 (the formatter's and the
+    language server's tokens).  Raises lark's UnexpectedInput at a character
+    no token starts with; ``partial``: the tokens before it instead."""
+    from lark.exceptions import UnexpectedInput as Unlexable
+    from matc.frontend.fast_parse import lex_all
+    with _in_use() as p:
+        try:
+            return lex_all(p.lark, text)
+        except Unclean:
+            toks: list = []
+            try:
+                toks.extend(p.lark.lex(text, dont_ignore=True))
+            except Unlexable:
+                if not partial:
+                    raise
+            return toks
 
 
 def _from_table(text: str, kw: dict) -> Optional[Lark]:
@@ -505,9 +568,9 @@ def _describe(tok: Token) -> str:
     return f"'{tok}'"
 
 
-def _tok_span(file: str, tok: Token, text: str) -> Span:
+def _tok_span(file: str, tok: Token, text: str, first_line: int) -> Span:
     if tok.type == "$END" or tok.line is None:
-        last = text.count("\n") + _Lines.first_line
+        last = text.count("\n") + first_line
         end = len(text) - text.rfind("\n")
         return Span(file, last, end, last, end + 1)
     return Span(file, tok.line, tok.column, tok.end_line, tok.end_column)
@@ -518,11 +581,15 @@ class _Recovery:
     per spot: errors within 3 characters of the last are one mistake) and
     says whether the parse can go on, after the recovery that lets it."""
 
-    def __init__(self, text: str, file: str, diags: list):
+    def __init__(self, text: str, file: str, diags: list, first_line: int):
         self.text = text
         self.file = file
         self.diags = diags
+        self.first_line = first_line
         self.last_err_pos = -10
+
+    def span(self, tok: Token) -> Span:
+        return _tok_span(self.file, tok, self.text, self.first_line)
 
     def __call__(self, e: UnexpectedInput) -> bool:
         if isinstance(e, UnexpectedCharacters):
@@ -549,18 +616,17 @@ class _Recovery:
         return True
 
     def bad_token(self, e: UnexpectedToken) -> bool:
-        text, file = self.text, self.file
+        text = self.text
         tok = e.token
         pos = tok.start_pos if tok.start_pos is not None else len(text)
         ip = e.interactive_parser
         accepts = _accepts(ip)
         close = pos - self.last_err_pos < 3 and tok.type != "$END"
         if not close or not self.diags:
-            self.diags.append(diag("E100", f"unexpected {_describe(tok)}{_expected(accepts)}",
-                                   _tok_span(file, tok, text)))
+            self.diags.append(diag("E100", f"unexpected {_describe(tok)}{_expected(accepts)}", self.span(tok)))
         self.last_err_pos = pos + len(str(tok)) if tok.type != "$END" else pos
         if tok.type == "$END":
-            return _close_all(ip, _tok_span(file, tok, text))
+            return _close_all(ip, self.span(tok))
         # Recovery 1: at a token that starts a binding or an item, close what is broken.
         if _resync(ip, tok, text):
             return True
@@ -581,37 +647,39 @@ class _Recovery:
 def parse(text: str, file: str = "<input>", first_line: int = 1) -> tuple[Optional[A.Module], list[Diagnostic]]:
     """Parse ``text``; returns the module (None if nothing could be recovered)
     and the syntax diagnostics, in source order.  ``first_line``: the line
-    the text starts at in its file (a declaration parsed on its own)."""
+    the text starts at in its file (a declaration parsed on its own).
+    Re-entrant and thread-safe: every parse has a _Parser of its own."""
     diags: list[Diagnostic] = []
-    comments: list[A.Comment] = []
-    _BUILDER.file = file
-    _Lines.first_line = first_line
-    on_error = _Recovery(text, file, diags)
+    with _in_use() as p:
+        items = _items(p, text, file, first_line, diags)
+        if items is None:
+            return None, sorted(diags, key=lambda d: (d.span.line, d.span.col))
+        comments = [A.Comment(str(tok), Span(file, tok.line, tok.column, tok.line, tok.column + len(tok)))
+                    for tok in p.comments]
+    return A.Module(file, items or [], comments), sorted(diags, key=lambda d: (d.span.line, d.span.col))
 
-    parser = _parser()
-    _COMMENTS.clear()
-    _NESTING.start(text)
+
+def _items(p: _Parser, text: str, file: str, first_line: int, diags: list) -> Optional[list]:
+    """The declarations of ``text`` parsed with ``p`` (its comments left in
+    ``p.comments``), the syntax errors in ``diags``; None when nothing could
+    be recovered."""
+    p.start(text, file, first_line)
     try:
         try:
-            items = parse_clean(parser, text, first_line)
+            return parse_clean(p.lark, text, first_line)
         except Unclean:     # a syntax error, or E109: Lark parses again, with the recovery
-            _COMMENTS.clear()
-            _NESTING.start(text)
-            items = parser.parse(text, on_error=on_error)
+            p.start(text, file, first_line)
+            return p.lark.parse(text, on_error=_Recovery(text, file, diags, first_line))
     except _TooDeep as e:
-        _COMMENTS.clear()
         diags.append(diag("E109", f"nested more than {MAX_NESTING} levels deep (brackets and minus signs)",
-                          _tok_span(file, e.tok, text)))
-        return None, sorted(diags, key=lambda d: (d.span.line, d.span.col))
+                          _tok_span(file, e.tok, text, first_line)))
     except UnexpectedInput as e:
         if not diags:
             tok = getattr(e, "token", None)
-            sp = _tok_span(file, tok, text) if tok is not None else Span(file, e.line, e.column, e.line, e.column + 1)
-            diags.append(diag("E100", "unexpected end of file" if isinstance(e, UnexpectedEOF) or (tok is not None and tok.type == "$END") else "syntax error", sp))
-        return None, diags
+            sp = _tok_span(file, tok, text, first_line) if tok is not None else \
+                Span(file, e.line, e.column, e.line, e.column + 1)
+            end = isinstance(e, UnexpectedEOF) or (tok is not None and tok.type == "$END")
+            diags.append(diag("E100", "unexpected end of file" if end else "syntax error", sp))
     finally:
-        _NESTING.active = False
-    for tok in _COMMENTS:
-        comments.append(A.Comment(str(tok), Span(file, tok.line, tok.column, tok.line, tok.column + len(tok))))
-    _COMMENTS.clear()
-    return A.Module(file, items or [], comments), sorted(diags, key=lambda d: (d.span.line, d.span.col))
+        p.nesting.active = False
+    return None

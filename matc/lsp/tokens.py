@@ -56,15 +56,9 @@ def _classify(toks: list, k: int) -> tuple:
 
 def chunk_tokens(text: str, first_line: int) -> list[tuple]:
     """(line, UTF-16 start, UTF-16 length, type index, modifiers) of a chunk's words."""
-    from lark.exceptions import UnexpectedInput
-    from matc.frontend.parser import _parser
-    toks = []
-    try:
-        for tok in _parser().lex(text, dont_ignore=True):
-            if tok.type != "WS":
-                toks.append(tok)
-    except UnexpectedInput:     # a character no token starts with: the words before it
-        pass
+    from matc.frontend.parser import lex
+    # up to a character no token starts with: the words before it
+    toks = [tok for tok in lex(text, partial=True) if tok.type != "WS"]
     lines = text.split("\n")
     out = []
     for k, tok in enumerate(toks):
