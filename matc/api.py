@@ -242,11 +242,10 @@ _KIND_WORDS = {"json": "matc JSON", "bytes": "a protocol byte stream", "vml": "V
 
 
 def _kind_by_extension(source) -> Optional[str]:
-    from pathlib import Path
-    from matc.system.inputs import _EXT
+    from matc.system.inputs import kind_by_extension
     if not isinstance(source, str) or source == "-":
         return None
-    return _EXT.get(Path(source).suffix.lower())
+    return kind_by_extension(source)
 
 
 def _not_source(name: str, kind: str) -> "Formatted":

@@ -247,9 +247,9 @@ class LintResult:
 
 
 def _pre_read(p, kind) -> Optional[bytes]:
-    from matc.system.inputs import ReadError, _limit, read_source
+    from matc.system.inputs import ReadError, read_limit, read_source
     try:
-        return read_source(p, _limit(kind))
+        return read_source(p, read_limit(kind))
     except ReadError:
         return None         # read_input reads it again and says why not
 

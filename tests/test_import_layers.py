@@ -127,3 +127,23 @@ def test_the_commands_the_server_and_the_build_reach_engines_and_images_through_
                     for imported in graph.find_modules_directly_imported_by(importer)
                     if any(inside(imported, f) for f in contract["forbidden_modules"]))
     assert direct == []
+
+
+def test_no_part_of_matc_imports_a_private_name_of_another():
+    """What one package (matc.lsp, matc.readers...) takes from another has a public,
+    documented name there: a leading underscore is the module's own (issue 21: the language
+    server imported passes.validate._RANGES and system.inputs._EXT)."""
+    import ast
+    from pathlib import Path
+    root = Path(__file__).resolve().parent.parent
+    found = []
+    for path in sorted((root / "matc").rglob("*.py")):
+        module = ".".join(path.relative_to(root).with_suffix("").parts)
+        for node in ast.walk(ast.parse(path.read_text("utf-8"))):
+            if not (isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("matc.")):
+                continue
+            if node.module.split(".")[:2] == module.split(".")[:2]:
+                continue            # within a package (matc.lsp's modules among themselves)
+            found += [f"{module}: from {node.module} import {a.name}" for a in node.names
+                      if a.name.startswith("_") and not a.name.startswith("__")]
+    assert found == []

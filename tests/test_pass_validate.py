@@ -91,3 +91,35 @@ def test_o0_runs_only_the_checks():
     out, ds = run_pipeline(m, optimise=False, on_pass=lambda name, mm: seen.append(name))
     assert out == m and out.checked and ds == [] and seen == ["validate", "detect-cycles"]
     assert list(run_pipeline(m)[0].fragments) == [100, 101]
+
+
+def test_the_ranges_of_e208_are_the_ir_schemas():
+    """Each number field's range is declared with the field (matc.ir.fragments: ValueRange);
+    the validator enforces exactly those, in their words, and the language server's hovers
+    say the same words of the builtin parameter of that name."""
+    import math
+    from matc.frontend.builtins import BUILTINS
+    from matc.lsp.features import builtin_markdown
+    ranged = {(cls.__name__, wf.name): wf.range for cls in ir.FRAGMENT_CLASSES.values()
+              for wf in ir.wire_fields(cls) if wf.range is not None}
+    assert ranged == {("Light", "normal_falloff"): ir.UNIT, ("Reflection", "normal_falloff"): ir.UNIT,
+                      ("Transparency", "normal_falloff"): ir.UNIT, ("Transparency", "refraction_index"): ir.POSITIVE,
+                      ("Volume", "diffusion"): ir.NON_NEGATIVE}
+    assert ir.value_ranges() == {"normal_falloff": ir.UNIT, "refraction_index": ir.POSITIVE,
+                                 "diffusion": ir.NON_NEGATIVE}
+    plain = {"Light": Light(LightType.DIRECT), "Reflection": ir.Reflection(), "Transparency": ir.Transparency(),
+             "Volume": ir.Volume()}
+    for (name, field), r in ranged.items():
+        inside = (r.low + min(r.high, 1.0)) / 2
+        outside = [math.nan, r.low - 1.0, *([r.low] if r.low_open else []), *([r.high] if r.high_open else []),
+                   *([] if r.high_open else [r.high + 1.0])]
+        for v in [inside, *([r.low] if not r.low_open else [])]:
+            frag = dataclasses.replace(plain[name], **{field: v})
+            assert [d for d in validate(mat({1: frag})) if d.code == "E208"] == [], (name, field, v)
+        for v in outside:
+            frag = dataclasses.replace(plain[name], **{field: v})
+            d = one(mat({1: frag}), "E208")
+            assert f"field '{field}' is {v!r}; it must be {r.words}" in d.message, d.message
+    words = builtin_markdown(BUILTINS["transparency"])
+    assert ir.UNIT.words in words and ir.POSITIVE.words in words
+

@@ -18,6 +18,7 @@ patterns) when -0.0/NaN must be told apart.
 from __future__ import annotations
 
 import dataclasses
+import math
 import struct
 from dataclasses import dataclass, field
 from enum import IntEnum
@@ -118,10 +119,37 @@ RAMP_POINTS = "ramp"  # u8 count then count x (pos, r, g, b) real64
 Ref = Optional[int]
 
 
-def _f(kind: str, enum: str | None = None, **kw):
-    md = {"kind": kind}
+@dataclass(frozen=True)
+class ValueRange:
+    """The numbers a REAL field may hold beyond being numbers (E208), and how
+    messages and the language server's hovers say it: from ``low`` to
+    ``high``, each bound excluded where ``low_open`` / ``high_open``.  NaN is
+    outside every range."""
+    low: float
+    high: float
+    words: str
+    low_open: bool = False
+    high_open: bool = False
+
+    def __contains__(self, x: float) -> bool:
+        above = self.low < x if self.low_open else self.low <= x
+        return above and (x < self.high if self.high_open else x <= self.high)
+
+
+#: The published text's falloff: 0 flat, 1 randomly distributed normals.
+UNIT = ValueRange(0.0, 1.0, "in [0, 1]")
+#: A refraction index: below 1 is physical (leaving a denser medium); 0, negatives and inf mean nothing.
+POSITIVE = ValueRange(0.0, math.inf, "finite and greater than 0", low_open=True, high_open=True)
+#: An amount (of scattering).
+NON_NEGATIVE = ValueRange(0.0, math.inf, "finite and at least 0", high_open=True)
+
+
+def _f(kind: str, enum: str | None = None, range: Optional[ValueRange] = None, **kw):
+    md: dict = {"kind": kind}
     if enum:
         md["enum"] = enum
+    if range is not None:
+        md["range"] = range
     return field(metadata=md, **kw)
 
 
@@ -178,7 +206,7 @@ class Light(Fragment):
     """Light falling on the surface."""
     TYPE = FragmentType.LIGHT
     type: LightType = _f(ENUM, "light")
-    normal_falloff: float = _f(REAL, default=0.0)
+    normal_falloff: float = _f(REAL, range=UNIT, default=0.0)
     brdf: int = _f(NODE, default=NO_NODE)
     brdf_r: str = _f(NAME, default="")
     brdf_g: str = _f(NAME, default="")
@@ -189,22 +217,22 @@ class Light(Fragment):
 class Reflection(Fragment):
     """The environment reflected at the surface."""
     TYPE = FragmentType.REFLECTION
-    normal_falloff: float = _f(REAL, default=0.0)
+    normal_falloff: float = _f(REAL, range=UNIT, default=0.0)
 
 
 @_fragment
 class Transparency(Fragment):
     """What lies behind the surface, refracted."""
     TYPE = FragmentType.TRANSPARENCY
-    normal_falloff: float = _f(REAL, default=0.0)
-    refraction_index: float = _f(REAL, default=1.0)
+    normal_falloff: float = _f(REAL, range=UNIT, default=0.0)
+    refraction_index: float = _f(REAL, range=POSITIVE, default=1.0)
 
 
 @_fragment
 class Volume(Fragment):
     """Light through non-clear air."""
     TYPE = FragmentType.VOLUME
-    diffusion: float = _f(REAL, default=0.0)
+    diffusion: float = _f(REAL, range=NON_NEGATIVE, default=0.0)
     col_r: float = _f(REAL, default=0.0)
     col_g: float = _f(REAL, default=0.0)
     col_b: float = _f(REAL, default=0.0)
@@ -339,10 +367,12 @@ FRAGMENT_CLASSES: dict[FragmentType, type[Fragment]] = {
 
 @dataclass(frozen=True)
 class WireField:
-    """One fragment field: its name, wire kind and enum."""
+    """One fragment field: its name, wire kind and enum, and the range of a
+    number that has one (E208)."""
     name: str
     kind: str
     enum: Optional[type[IntEnum]]
+    range: Optional[ValueRange] = None
 
 
 _WIRE_FIELDS: dict[type, tuple[WireField, ...]] = {}
@@ -353,10 +383,17 @@ def wire_fields(cls_or_frag) -> tuple[WireField, ...]:
     cls = cls_or_frag if isinstance(cls_or_frag, type) else type(cls_or_frag)
     got = _WIRE_FIELDS.get(cls)
     if got is None:
-        got = tuple(WireField(f.name, f.metadata["kind"], ENUMS.get(f.metadata.get("enum")))
+        got = tuple(WireField(f.name, f.metadata["kind"], ENUMS.get(f.metadata.get("enum")), f.metadata.get("range"))
                     for f in dataclasses.fields(cls) if "kind" in f.metadata)
         _WIRE_FIELDS[cls] = got
     return got
+
+
+def value_ranges() -> dict[str, ValueRange]:
+    """Field name -> its range, over every fragment type that has the field
+    (a name means one range wherever it appears: the language server says it
+    of a builtin's parameter of that name)."""
+    return {wf.name: wf.range for cls in FRAGMENT_CLASSES.values() for wf in wire_fields(cls) if wf.range}
 
 
 _LINK_FIELDS: dict[type, tuple[str, ...]] = {}

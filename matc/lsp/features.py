@@ -21,9 +21,10 @@ from matc.frontend import ast as A
 from matc.frontend.builtins import (BUILTINS, CANONICAL_WORDS, CONSTANT_NAMES, ENUM_WORDS, OUTPUT_PARAMS, REQUIRED,
                                     Builtin, Param)
 from matc.frontend.loader import stdlib_dirs
-from matc.ir.fragments import OUTPUT_LABELS, Geometry, Span, Texture
+from matc.ir.fragments import OUTPUT_LABELS, Geometry, Span, Texture, value_ranges
 from matc.lsp.index import BINDING, FUNCTION, IMPORTED, MATERIAL, PARAMETER, Index, Symbol, contains
 from matc.passes.lint import BITMAP_LAYERS, GEOMETRY_LAYERS
+from matc.system.inputs import read_text
 
 
 
@@ -73,10 +74,11 @@ def _lines_of(path: str, here: str, lines: Lines) -> Lines:
         return Lines("")
     got = _OTHER_FILES.get(path)
     if got is None or got[0] != mtime:
-        try:
-            got = _OTHER_FILES[path] = (mtime, Lines(Path(path).read_text(encoding="utf-8-sig")))  # -sig: a byte-order mark dropped
-        except (OSError, UnicodeDecodeError):
+        # through the one bounded reader (a FIFO or a device there is not waited on), its byte-order mark dropped
+        text, _ = read_text(path)
+        if text is None:
             return Lines("")
+        got = _OTHER_FILES[path] = (mtime, Lines(text))
     return got[1]
 
 
@@ -97,9 +99,8 @@ _KIND_WORDS = {"frag": "any expression (a fragment link)", "const": "a constant 
 
 
 def _ranges() -> dict:
-    # The ranges the validator enforces (E208), in its own words.
-    from matc.passes.validate import _RANGES
-    return {name: words for name, (_, words) in _RANGES.items()}
+    # The ranges the validator enforces (E208), in its words: declared with the fields, in the IR schema.
+    return {name: r.words for name, r in value_ranges().items()}
 
 
 def kind_words(p: Param) -> str:

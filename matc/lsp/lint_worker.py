@@ -19,23 +19,23 @@ import re
 import sys
 
 from matc.diagnostics import Diagnostic, Replacement
-from matc.project.cache import _decode, _encode, _span, _unspan
+from matc.project.cache import diagnostic_data, diagnostic_of_data, span_data, span_of_data
 
 _IMPORT = re.compile(r'^[ \t]*import[ \t]+("[^"\n]*")', re.M)
 
 
 def encode(d: Diagnostic) -> dict:
     """A diagnostic as JSON data: the lint cache's form, and its fix."""
-    out = _encode(d)
+    out = diagnostic_data(d)
     if d.replacement is not None:
-        out["r"] = [_span(d.replacement.span), d.replacement.text]
+        out["r"] = [span_data(d.replacement.span), d.replacement.text]
     return out
 
 
 def decode(v: dict) -> Diagnostic:
-    d = _decode(v)
+    d = diagnostic_of_data(v)
     if v.get("r"):
-        d = dataclasses.replace(d, replacement=Replacement(_unspan(v["r"][0]), v["r"][1]))
+        d = dataclasses.replace(d, replacement=Replacement(span_of_data(v["r"][0]), v["r"][1]))
     return d
 
 

@@ -21,7 +21,6 @@ import os
 import sys
 import traceback
 from concurrent.futures import ThreadPoolExecutor
-from pathlib import Path
 from typing import Optional
 
 from lsprotocol import types as T
@@ -107,8 +106,8 @@ class State:
 
     def is_source(self) -> bool:
         """Whether the document is matc source (not VML, JSON or bytes, which get diagnostics only)."""
-        from matc.system.inputs import _EXT
-        return _EXT.get(Path(self.path).suffix.lower(), "mat") == "mat"
+        from matc.system.inputs import kind_by_extension
+        return kind_by_extension(self.path) in (None, "mat")
 
 
 class MatcServer(LanguageServer):

@@ -7,7 +7,9 @@ and ramp limits, dangling links, the fragment count; plain ints count as
 numbers and booleans): the back-ends ask it, together with the cycle check,
 only of a material the pipeline has not checked (``Material.checked``).
 
-Ranges matc enforces (E208), beyond what the kinds themselves imply:
+Ranges matc enforces (E208), beyond what the kinds themselves imply (a
+number field's are declared with it, in the IR schema: matc.ir.fragments,
+ValueRange):
 
 * ``normal_falloff`` (light, reflection, transparency): in [0, 1], as the
   published text defines it (0 flat, 1 randomly distributed normals); NaN is
@@ -28,7 +30,6 @@ from anywhere: outputs are roots.
 """
 from __future__ import annotations
 
-import math
 from enum import IntEnum
 from typing import Optional
 
@@ -41,25 +42,6 @@ from matc.semantics.table import required_links
 
 _U32_MAX = 0xFFFFFFFF
 
-
-def _unit(x: float) -> bool:
-    return 0.0 <= x <= 1.0
-
-
-def _positive(x: float) -> bool:
-    return 0.0 < x < math.inf
-
-
-def _non_negative(x: float) -> bool:
-    return 0.0 <= x < math.inf
-
-
-# field name -> (test, what the range is, in words)
-_RANGES = {
-    "normal_falloff": (_unit, "in [0, 1]"),
-    "refraction_index": (_positive, "finite and greater than 0"),
-    "diffusion": (_non_negative, "finite and at least 0"),
-}
 
 # What each required link is for, to say in the message.
 _NEEDS = {
@@ -140,7 +122,7 @@ class _Checker:
                 if v is None or (type(v) is int and v in frags and type(frags[v]) is not Output):
                     continue
             elif kind == REAL:
-                if type(v) is float and (wf.name not in _RANGES or not self.strict):
+                if type(v) is float and (wf.range is None or not self.strict):
                     continue
             elif kind == NAME:
                 if type(v) is str and len(v) <= NAME_MAX_BYTES and v.isascii() and "\0" not in v:
@@ -165,10 +147,8 @@ class _Checker:
         if kind == REAL:
             if not self.real(v):
                 self.report("E200", fid, frag, f"{where} must be a real number, not {_show(v)}")
-            elif wf.name in _RANGES and self.strict:
-                test, words = _RANGES[wf.name]
-                if not test(v):
-                    self.report("E208", fid, frag, f"{where} is {v!r}; it must be {words}")
+            elif wf.range is not None and self.strict and v not in wf.range:
+                self.report("E208", fid, frag, f"{where} is {v!r}; it must be {wf.range.words}")
         elif kind == ENUM:
             if not is_id(v):
                 self.report("E200", fid, frag, f"{where} must be one of {_enum_choices(wf.enum)}, not {_show(v)}")

@@ -177,21 +177,28 @@ def dependencies(name: str, data: bytes, search: list[str]) -> Optional[list]:
     return [roots, places]
 
 
-def _span(s: Optional[Span]):
+# A diagnostic as JSON data and back: the cache's entries, and the language
+# server's lint processes (matc.lsp.lint_worker), which send them as JSON too.
+
+def span_data(s: Optional[Span]):
+    """``s`` as JSON data (a list; None for no span)."""
     return None if s is None else [s.file, s.line, s.col, s.end_line, s.end_col]
 
 
-def _unspan(v) -> Optional[Span]:
+def span_of_data(v) -> Optional[Span]:
+    """The span span_data made ``v`` of."""
     return None if v is None else Span(*v)
 
 
-def _encode(d: Diagnostic) -> dict:
-    return {"c": d.code, "m": d.message, "s": _span(d.span), "n": [[n.message, _span(n.span)] for n in d.notes],
+def diagnostic_data(d: Diagnostic) -> dict:
+    """``d`` as JSON data (its replacement, if any, left out)."""
+    return {"c": d.code, "m": d.message, "s": span_data(d.span), "n": [[n.message, span_data(n.span)] for n in d.notes],
             "v": None if d.severity is None else int(d.severity), "x": d.exit_override}
 
 
-def _decode(v: dict) -> Diagnostic:
-    return Diagnostic(v["c"], v["m"], _unspan(v["s"]), tuple(Note(m, _unspan(s)) for m, s in v["n"]),
+def diagnostic_of_data(v: dict) -> Diagnostic:
+    """The diagnostic diagnostic_data made ``v`` of (``v`` checked first: _is_diagnostic)."""
+    return Diagnostic(v["c"], v["m"], span_of_data(v["s"]), tuple(Note(m, span_of_data(s)) for m, s in v["n"]),
                       None if v["v"] is None else Severity(v["v"]), v["x"])
 
 
@@ -288,7 +295,7 @@ def load(directory: Optional[Path], key: str) -> Optional[list[Diagnostic]]:
     roots, places = entry["deps"]
     if any(_read(p, roots)[0] != state for p, state in places):
         return None
-    return [_decode(v) for v in entry["diags"]]
+    return [diagnostic_of_data(v) for v in entry["diags"]]
 
 
 #: A larger entry is a miss (its file is linted again): reading one never takes unbounded memory.
@@ -317,7 +324,7 @@ def store(directory: Optional[Path], key: str, name: str, data: bytes, import_pa
         fd, tmp = tempfile.mkstemp(dir=where, prefix=".tmp-", suffix=".json")
         try:
             with os.fdopen(fd, "w", encoding="utf-8", errors="surrogateescape") as f:
-                json.dump({"deps": deps, "diags": [_encode(d) for d in diags]}, f)
+                json.dump({"deps": deps, "diags": [diagnostic_data(d) for d in diags]}, f)
             os.replace(tmp, where / f"{key}.json")
         except BaseException:
             os.unlink(tmp)

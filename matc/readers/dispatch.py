@@ -14,7 +14,7 @@ from typing import Optional, Sequence
 from matc.diagnostics import diag
 from matc.display import display_path
 from matc.report import remember_source
-from matc.system.inputs import ReadError, Source, _limit, _too_large, decode_text, read_source, sniff
+from matc.system.inputs import ReadError, Source, read_limit, too_large, decode_text, read_source, sniff
 
 
 @dataclass
@@ -42,12 +42,12 @@ def read_input(path, kind: Optional[str] = None, data: Optional[bytes] = None,
     name = "<stdin>" if path == "-" else path
     if data is None:
         try:
-            data = read_source(path, _limit(kind))
+            data = read_source(path, read_limit(kind))
         except ReadError as e:
             return Input(name, kind or "mat", [], [diag("E112", str(e))])
     kind = kind or sniff(path, data)
-    if len(data) > _limit(kind):
-        return Input(name, kind, [], [diag("E112", _too_large(display_path(name), _limit(kind)))])
+    if len(data) > read_limit(kind):
+        return Input(name, kind, [], [diag("E112", too_large(display_path(name), read_limit(kind)))])
     if kind == "bytes":
         from matc.readers.wire import decode_stream
         res = decode_stream(data, source=name)

@@ -17,6 +17,7 @@ import stat
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 from typing import Optional
 
 from matc.diagnostics import Diagnostic, diag
@@ -25,8 +26,9 @@ from matc.limits import MAX_DATA_BYTES, MAX_TEXT_BYTES
 
 KINDS = ("mat", "json", "bytes", "vml")
 TEXT_KINDS = ("mat", "json")
-_EXT = {".mat": "mat", ".json": "json", ".bin": "bytes", ".bytes": "bytes", ".verse": "bytes",
-        ".vml": "vml", ".xml": "vml"}
+#: File name extension -> the kind of input it is (any other: the content decides, see sniff).
+KIND_OF_EXTENSION = MappingProxyType({".mat": "mat", ".json": "json", ".bin": "bytes", ".bytes": "bytes",
+                                      ".verse": "bytes", ".vml": "vml", ".xml": "vml"})
 
 _NOT_REGULAR = ((stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"),
                 (stat.S_ISBLK, "a block device"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
@@ -71,7 +73,7 @@ def read_source(src, limit: int = MAX_DATA_BYTES) -> bytes:
     if isinstance(src, Source):
         data = src.read()
         if len(data) > limit:
-            raise ReadError(_too_large(display_path(src.name), limit))
+            raise ReadError(too_large(display_path(src.name), limit))
         return data
     return read_file(os.fspath(src), limit, pipes=True)
 
@@ -145,7 +147,7 @@ def read_file(path: str, limit: int = MAX_DATA_BYTES, *, pipes: bool = False) ->
                 _PIPED[st.st_dev, st.st_ino] = e
             return _piped(st)
         if st.st_size > limit:        # no need to read it to know
-            raise ReadError(_too_large(shown, limit))
+            raise ReadError(too_large(shown, limit))
         if _in_pseudo_filesystem(path):
             raise ReadError(f"cannot read {shown}: it is a kernel pseudo-file, not a material file")
         data = _read_bounded(lambda n: os.read(fd, n), limit, shown)
@@ -241,11 +243,12 @@ def _read_bounded(read, limit: int, shown: str) -> bytes:
         chunks.append(chunk)
         total += len(chunk)
     if total > limit:
-        raise ReadError(_too_large(shown, limit))
+        raise ReadError(too_large(shown, limit))
     return b"".join(chunks)
 
 
-def _too_large(shown: str, limit: int) -> str:
+def too_large(shown: str, limit: int) -> str:
+    """What E112 says of the input ``shown`` past ``limit`` bytes (read_file's own refusal)."""
     return f"cannot read {shown}: it is larger than {_mib(limit)}, the most matc reads"
 
 
@@ -296,10 +299,18 @@ def decode_text(data: bytes, name: str) -> tuple[Optional[str], list[Diagnostic]
                            Span(name, line, col, line, col + 1))]
 
 
+def kind_by_extension(path: str) -> Optional[str]:
+    """The kind of input (KINDS) ``path``'s extension says it is, or None where
+    it says nothing (the content then decides: sniff)."""
+    return KIND_OF_EXTENSION.get(Path(path).suffix.lower())
+
+
 def sniff(path: str, data: bytes) -> str:
-    ext = Path(path).suffix.lower()
-    if ext in _EXT:
-        return _EXT[ext]
+    """The kind of input ``path`` holding ``data`` is: its extension's, else
+    what its first bytes look like."""
+    kind = kind_by_extension(path)
+    if kind is not None:
+        return kind
     data = without_bom(data)
     head = data.lstrip()[:64]
     if head.startswith(b"{"):
@@ -315,5 +326,6 @@ def sniff(path: str, data: bytes) -> str:
     return "mat"
 
 
-def _limit(kind: Optional[str]) -> int:
+def read_limit(kind: Optional[str]) -> int:
+    """The most bytes matc reads of an input of ``kind``: text or data (matc.limits)."""
     return MAX_TEXT_BYTES if kind in TEXT_KINDS else MAX_DATA_BYTES
