@@ -1,6 +1,6 @@
 """What every test shares: the runners of the ``matc`` command (fixtures
 ``matc_inprocess``, ``matc_subprocess``, ``matc_start``: cli_support's, the
-only ways tests run it), ``material``, ``compiled`` and ``codes``, and the set-up below.
+only ways tests run it), ``material``, ``compiled``, ``compiled_file`` and ``codes``, and the set-up below.
 
 The suite's own lint cache: lint runs in tests (in-process and in child
 processes, which inherit the environment) keep their cache in a temporary
@@ -78,19 +78,28 @@ def material():
 
 
 @pytest.fixture(scope="session")
-def compiled():
-    """``compiled(source, directory, name="m.mat")``: the first material of
-    the ``.mat`` text ``source`` written to ``directory/name`` and compiled
-    through every pass (matc.compiler.compile_paths), as a bake or preview
-    of that file gets it; the compile must succeed."""
+def compiled_file():
+    """``compiled_file(path)``: the first material of the ``.mat`` file at
+    ``path`` compiled where it lies (its imports found beside it) through
+    every pass (matc.compiler.compile_paths), as a bake or preview of that
+    file gets it; the compile must succeed."""
     from matc.compiler import compile_paths
 
+    def first(path):
+        res = compile_paths([str(path)])
+        assert res.program is not None, res.diagnostics
+        return res.program.materials[0]
+    return first
+
+
+@pytest.fixture(scope="session")
+def compiled(compiled_file):
+    """``compiled(source, directory, name="m.mat")``: compiled_file of the
+    ``.mat`` text ``source`` written to ``directory/name``."""
     def first(source: str, directory, name: str = "m.mat"):
         p = directory / name
         p.write_text(source, encoding="utf-8")
-        res = compile_paths([str(p)])
-        assert res.program is not None, res.diagnostics
-        return res.program.materials[0]
+        return compiled_file(p)
     return first
 
 

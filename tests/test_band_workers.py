@@ -20,7 +20,6 @@ import pytest
 
 import cli_support
 
-from matc.compiler import compile_paths
 from matc.diagnostics import MatcError
 from matc.engines import workers
 from matc.engines.bands import BakeSettings, bake_array, band_rows, numpy_engine
@@ -34,9 +33,9 @@ HANG = 120      # seconds: only a hang takes this long
 
 
 @pytest.fixture(scope="module")
-def material():
-    (m,) = compile_paths([str(MATERIAL)]).program.materials
-    return m
+def bench_material(compiled_file):
+    """bench_engines' material, compiled once for the module (conftest's compiled_file)."""
+    return compiled_file(MATERIAL)
 
 
 @pytest.fixture
@@ -52,22 +51,22 @@ def pool(monkeypatch):
 
 
 @pytest.mark.slow
-def test_a_bake_through_workers_is_bit_identical_to_one_in_process(material, pool, monkeypatch):
+def test_a_bake_through_workers_is_bit_identical_to_one_in_process(bench_material, pool, monkeypatch):
     s = BakeSettings(width=1024, height=1024)           # workers.MIN_POINTS
     assert s.width * s.height >= workers.MIN_POINTS
     handed = pool.handed
-    pooled = bake_array(material, s, BakeContext())
+    pooled = bake_array(bench_material, s, BakeContext())
     assert pool.handed - handed >= len(range(0, s.height, band_rows(s))) - 4   # the workers baked the bands
     monkeypatch.setenv("MATC_BAKE_PROCESSES", "1")
-    alone = bake_array(material, s, BakeContext())
+    alone = bake_array(bench_material, s, BakeContext())
     assert np.array_equal(pooled.view(np.uint32), alone.view(np.uint32))
 
 
 @pytest.mark.parametrize("dying", [(0,), (0, 1)])
 @pytest.mark.slow
-def test_a_worker_that_dies_has_its_bands_baked_elsewhere(material, pool, dying):
+def test_a_worker_that_dies_has_its_bands_baked_elsewhere(bench_material, pool, dying):
     s = BakeSettings(width=256, height=256)
-    band = functools.partial(numpy_engine, material, s, BakeContext())
+    band = functools.partial(numpy_engine, bench_material, s, BakeContext())
     bands = [(y, y + 8) for y in range(0, 256, 8)]
     local: list = []
 
@@ -218,13 +217,13 @@ def test_how_many_workers_the_environment_asks_for(monkeypatch):
 
 
 @pytest.mark.slow
-def test_two_threads_baking_at_once_share_the_workers_without_mixing_bands(material, pool):
+def test_two_threads_baking_at_once_share_the_workers_without_mixing_bands(bench_material, pool):
     import threading
     s = BakeSettings(width=1024, height=1024)
     outs: dict = {}
 
     def bake(key, ctx):
-        outs[key] = bake_array(material, s, ctx)
+        outs[key] = bake_array(bench_material, s, ctx)
     lit = BakeContext()
     dim = lit.replace(lights=())
     threads = [threading.Thread(target=bake, args=(k, c)) for k, c in (("lit", lit), ("dim", dim))]
@@ -233,7 +232,7 @@ def test_two_threads_baking_at_once_share_the_workers_without_mixing_bands(mater
     for t in threads:
         t.join(HANG)
     for key, ctx in (("lit", lit), ("dim", dim)):
-        alone = bake_array(material, s, ctx)
+        alone = bake_array(bench_material, s, ctx)
         assert np.array_equal(outs[key].view(np.uint32), alone.view(np.uint32)), key
     assert not np.array_equal(outs["lit"], outs["dim"])
 

@@ -34,11 +34,6 @@ STDLIB = sorted((ROOT / "matc" / "data" / "stdlib_materials").glob("*.mat"))
 MARBLE = ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat"
 
 
-def material(path=MARBLE):
-    (m,) = compile_paths([str(path)]).program.materials
-    return m
-
-
 def gl_or_skip():
     from matc.engines.gl_compute import gl_refusal
     why = gl_refusal()
@@ -68,12 +63,12 @@ def test_auto_takes_gl_where_there_is_a_driver():
     assert resolve_engine(BakeSettings(engine="numpy"))[0] == "numpy"
 
 
-def test_auto_takes_numpy_when_gl_is_turned_off(monkeypatch):
+def test_auto_takes_numpy_when_gl_is_turned_off(compiled_file, monkeypatch):
     monkeypatch.setenv("MATC_GL", "0")
     name, passed = resolve_engine(BakeSettings(engine="auto"))
     assert name == "numpy" and passed and passed[0].startswith("gl: turned off")
     with pytest.raises(MatcError) as e:             # asked for by name, it says why not
-        bake_array(material(), BakeSettings(width=4, height=4, engine="gl"))
+        bake_array(compiled_file(MARBLE), BakeSettings(width=4, height=4, engine="gl"))
     assert e.value.diagnostics[0].code == "E901" and "MATC_GL" in e.value.diagnostics[0].message
 
 
@@ -96,9 +91,9 @@ def test_auto_never_uses_a_context_of_another_thread():
 @pytest.mark.parametrize("samples", [1, 4])
 @pytest.mark.parametrize("output", ["color", "displacement"])
 @pytest.mark.gl
-def test_gl_and_numpy_bake_the_same_bits_in_any_bands(samples, output):
+def test_gl_and_numpy_bake_the_same_bits_in_any_bands(compiled_file, samples, output):
     gl_or_skip()
-    m = material()
+    m = compiled_file(MARBLE)
     s = BakeSettings(width=53, height=37, samples=samples, label=output)
     want = bake_array(m, s)
     for band_points in (None, 53 * samples * 5, 1):      # the engine's own, 5 rows, 1 row
@@ -107,10 +102,10 @@ def test_gl_and_numpy_bake_the_same_bits_in_any_bands(samples, output):
 
 
 @pytest.mark.gl
-def test_gl_compute_bands_match_one_dispatch_over_the_whole_plane():
+def test_gl_compute_bands_match_one_dispatch_over_the_whole_plane(compiled_file):
     gl_or_skip()
     from matc.engines.gl_compute import bake_image_gl
-    m = material()
+    m = compiled_file(MARBLE)
     whole = bake_image_gl(m, width=70, height=45)
     banded = bake_array(m, BakeSettings(width=70, height=45, engine="gl"), band_points=70 * 4)
     assert np.array_equal(bits(whole), bits(banded))
@@ -120,13 +115,13 @@ def test_gl_compute_bands_match_one_dispatch_over_the_whole_plane():
 
 
 @pytest.mark.gl
-def test_gl_bakes_past_the_texture_size_limit_as_numpy_does():
+def test_gl_bakes_past_the_texture_size_limit_as_numpy_does(compiled_file):
     """A bake wider (or taller) than GL_MAX_TEXTURE_SIZE: the driver makes no
     such image and says so only through glGetError; the engine bakes it in
     tiles, bit for bit numpy's (it was garbage and NaN, exit 0)."""
     gl_or_skip()
     from matc.engines.gl_compute import gl_limits
-    m = material()
+    m = compiled_file(MARBLE)
     big = gl_limits().texture + 16
     for w, h in ((big, 4), (4, big)):
         s = BakeSettings(width=w, height=h)
@@ -137,7 +132,7 @@ def test_gl_bakes_past_the_texture_size_limit_as_numpy_does():
 
 @pytest.mark.parametrize("samples", [1, 4])
 @pytest.mark.gl
-def test_gl_splits_its_work_to_any_limits(monkeypatch, samples):
+def test_gl_splits_its_work_to_any_limits(compiled_file, monkeypatch, samples):
     """Images, work group counts and storage buffers far smaller than GL's
     minimums: tiles across and down, chunks of points; the same bits."""
     gl_or_skip()
@@ -145,14 +140,14 @@ def test_gl_splits_its_work_to_any_limits(monkeypatch, samples):
     monkeypatch.setattr(gl_engine, "gl_limits", lambda: gl_engine.GlLimits(16, (1, 3, 1), 2048))
     assert len(gl_engine.image_tiles(53, 37)) == 7 * 3       # 8 (one group) x 16 (the texture) at most
     assert gl_engine._points_chunk(3) == 64 and gl_engine._points_chunk(20) == 2048 // 80
-    m = material()
+    m = compiled_file(MARBLE)
     s = BakeSettings(width=53, height=37, samples=samples)
     got = bake_array(m, dataclasses.replace(s, engine="gl"))
     assert np.array_equal(bits(got), bits(bake_array(m, s)))
 
 
 @pytest.mark.gl
-def test_a_gl_error_is_an_error_not_garbage(monkeypatch):
+def test_a_gl_error_is_an_error_not_garbage(compiled_file, monkeypatch):
     """A driver that refuses what its limits promised (here: limits believed
     too large) raises E901 naming the GL error; nothing is baked from it."""
     gl_or_skip()
@@ -161,7 +156,7 @@ def test_a_gl_error_is_an_error_not_garbage(monkeypatch):
     monkeypatch.setattr(gl_engine, "gl_limits", lambda: gl_engine.GlLimits(real.texture * 4, real.groups,
                                                                          real.storage))
     with pytest.raises(MatcError) as e:
-        bake_array(material(), BakeSettings(width=real.texture + 16, height=2, engine="gl"))
+        bake_array(compiled_file(MARBLE), BakeSettings(width=real.texture + 16, height=2, engine="gl"))
     d = e.value.diagnostics[0]
     assert d.code == "E901" and "GL_INVALID_VALUE" in d.message and "--engine numpy" in d.message
 
@@ -221,8 +216,8 @@ def test_stdlib_bakes_with_auto_as_with_numpy():
 # --------------------------------------------------------------------------- files
 
 
-def test_the_file_names_the_engine_that_baked_it(tmp_path, monkeypatch):
-    m = material()
+def test_the_file_names_the_engine_that_baked_it(compiled_file, tmp_path, monkeypatch):
+    m = compiled_file(MARBLE)
     out = tmp_path / "m.exr"
     r = bake_to_file(m, BakeSettings(width=16, height=8, engine="auto", pixel_type="float"), str(out))
     spec, px = read(out)
@@ -235,7 +230,7 @@ def test_the_file_names_the_engine_that_baked_it(tmp_path, monkeypatch):
     assert np.array_equal(bits(px), bits(px2))
 
 
-def test_a_failing_write_is_reported_and_leaves_no_file(tmp_path, monkeypatch):
+def test_a_failing_write_is_reported_and_leaves_no_file(compiled_file, tmp_path, monkeypatch):
     calls = []
     real = image_files.ImageWriter.write
 
@@ -248,7 +243,7 @@ def test_a_failing_write_is_reported_and_leaves_no_file(tmp_path, monkeypatch):
     monkeypatch.setattr(image_files.ImageWriter, "write", failing)
     out = tmp_path / "m.exr"
     with pytest.raises(MatcError) as e:
-        bake_to_file(material(), BakeSettings(width=16, height=16), str(out), band_points=16)
+        bake_to_file(compiled_file(MARBLE), BakeSettings(width=16, height=16), str(out), band_points=16)
     assert e.value.diagnostics[0].message == "disk full"
     assert os.listdir(tmp_path) == []
 
@@ -383,14 +378,14 @@ def test_stdlib_bakes_are_bit_for_bit_those_of_the_textbook_perlin(monkeypatch):
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="no fork here")
 @pytest.mark.gl
-def test_a_forked_child_does_not_use_the_parents_context(tmp_path):
+def test_a_forked_child_does_not_use_the_parents_context(compiled_file, tmp_path):
     """llvmpipe's threads do not survive fork: a child that dispatched on the
     inherited context would wait for ever (the fuzzer's workers are forked)."""
     gl_or_skip()
     import multiprocessing
     out = tmp_path / "o.png"
     p = multiprocessing.get_context("fork").Process(
-        target=lambda: bake_to_file(material(), BakeSettings(width=8, height=8, engine="auto"), str(out)))
+        target=lambda: bake_to_file(compiled_file(MARBLE), BakeSettings(width=8, height=8, engine="auto"), str(out)))
     p.start()
     p.join(120)
     if p.is_alive():
@@ -401,13 +396,13 @@ def test_a_forked_child_does_not_use_the_parents_context(tmp_path):
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="no fork here")
 @pytest.mark.gl
-def test_gl_asked_for_in_a_forked_child_refuses_the_inherited_context(tmp_path):
+def test_gl_asked_for_in_a_forked_child_refuses_the_inherited_context(compiled_file, tmp_path):
     gl_or_skip()
     import multiprocessing
 
     def child():
         try:
-            bake_array(material(), BakeSettings(width=8, height=8, engine="gl"))
+            bake_array(compiled_file(MARBLE), BakeSettings(width=8, height=8, engine="gl"))
         except MatcError as e:
             sys.exit(3 if "fork" in e.diagnostics[0].message else 4)
 

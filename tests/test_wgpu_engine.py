@@ -156,15 +156,10 @@ def test_random_graphs_on_wgpu(m, seed):
 # --------------------------------------------------------------------------- the bake engine
 
 
-def material(path=MARBLE):
-    (m,) = compile_paths([str(path)]).program.materials
-    return m
-
-
 @pytest.mark.parametrize("samples", [1, 4])
-def test_wgpu_and_numpy_bake_the_same_bits_in_any_bands(samples):
+def test_wgpu_and_numpy_bake_the_same_bits_in_any_bands(compiled_file, samples):
     require_wgpu()
-    m = material()
+    m = compiled_file(MARBLE)
     s = BakeSettings(width=53, height=37, samples=samples)
     want = bake_array(m, s)
     for band_points in (None, 53 * samples * 5, 1):      # the engine's own, 5 rows, 1 row
@@ -173,7 +168,7 @@ def test_wgpu_and_numpy_bake_the_same_bits_in_any_bands(samples):
 
 
 @pytest.mark.parametrize("samples", [1, 4])
-def test_wgpu_splits_its_work_to_any_limits(monkeypatch, samples):
+def test_wgpu_splits_its_work_to_any_limits(compiled_file, monkeypatch, samples):
     """Images, work group counts, storage bindings and buffers far below
     WebGPU's minimums: tiles across and down, chunks of points; the same bits."""
     require_wgpu()
@@ -182,7 +177,7 @@ def test_wgpu_splits_its_work_to_any_limits(monkeypatch, samples):
     monkeypatch.setattr(wgpu_device, "wgpu_limits", lambda: small)
     assert len(wgpu_device.image_tiles(53, 37)) == 4 * 3       # 16 wide (the texture), 16 rows (4096 / 256)
     assert wgpu_device.points_chunk(12) == 2048 // 48
-    m = material()
+    m = compiled_file(MARBLE)
     s = BakeSettings(width=53, height=37, samples=samples)
     got = bake_array(m, dataclasses.replace(s, engine="wgpu"))
     assert np.array_equal(bits(got), bits(bake_array(m, s)))
@@ -208,11 +203,11 @@ def test_a_bitmap_past_the_texture_limit_is_an_error_not_garbage(monkeypatch, tm
         in e.value.diagnostics[0].message
 
 
-def test_wgpu_refuses_float64_and_auto_passes_a_cpu_adapter_over():
+def test_wgpu_refuses_float64_and_auto_passes_a_cpu_adapter_over(compiled_file):
     require_wgpu()
     from matc.engines.wgpu_device import adapter_type
     with pytest.raises(MatcError) as e:
-        bake_array(material(), BakeSettings(width=4, height=4, engine="wgpu", precision="float64"))
+        bake_array(compiled_file(MARBLE), BakeSettings(width=4, height=4, engine="wgpu", precision="float64"))
     assert "float32" in e.value.diagnostics[0].message
     name, passed = resolve_engine(BakeSettings(engine="auto"))
     if adapter_type() == "CPU" and name != "gl":
@@ -258,14 +253,14 @@ def test_a_missing_wgpu_says_what_to_install(tmp_path, monkeypatch):
 
 
 @pytest.mark.gl
-def test_gl_still_bakes_after_wgpu_in_the_same_process():
+def test_gl_still_bakes_after_wgpu_in_the_same_process(compiled_file):
     """wgpu's GL backend made its own EGL context current, and the GL engine's
     next texture failed ("cannot create texture"): only Vulkan, Metal and DX12."""
     require_wgpu()
     from matc.engines.gl_compute import gl_refusal
     if gl_refusal() is not None:
         pytest.skip(gl_refusal())
-    m = material()
+    m = compiled_file(MARBLE)
     s = BakeSettings(width=16, height=16)
     want = bake_array(m, s)
     for engine in ("gl", "wgpu", "gl"):
