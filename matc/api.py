@@ -30,7 +30,7 @@ of BakedSet.results), TextureSet and WrittenMap (a set's files),
 SamplingChoice (what --samples auto chose), Bench, BenchRow and
 Recommendation (what bench measured).  A set's packages are
 ``packages={"gltf": path, "mtlx": path}``, or Package(kind, path, named)
-objects whose messages name them as ``named`` (matc bake's --gltf) says.
+objects, which messages call ``named`` (how matc bake says ``--gltf``).
 """
 from __future__ import annotations
 

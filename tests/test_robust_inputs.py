@@ -174,6 +174,20 @@ def test_a_pipe_is_read_once_however_often_a_command_reads_it(tmp_path):
     assert inputs.read_source(str(fifo)) == GOOD_SOURCE      # a second open would wait for a writer
 
 
+def test_each_run_reads_a_pipe_of_its_own_and_keeps_it_only_while_it_lasts(tmp_path):
+    """Two library calls, each a run of its own, reading one FIFO get each their own writer's
+    bytes: what a pipe held is the run's (matc.system.run_state), not the process's, where a
+    long-lived caller would keep every pipe's bytes and answer the second call with the first's."""
+    import matc
+    fifo = _fifo(tmp_path)
+    for name in ("first", "second"):
+        writer = _write_later(fifo, f"material {name} {{\n    output color(front: 1)\n}}\n".encode(), after=0.1)
+        got = matc.compile([str(fifo)])
+        writer.join(30)
+        assert not writer.is_alive(), f"the {name} call did not read the pipe"
+        assert got.ok and [m.name for m in got.program.materials] == [name], got.diagnostics
+
+
 def test_only_command_line_inputs_may_be_pipes(tmp_path):
     """Imports, scenes and bitmaps stay regular files only (see below), and
     so does read_file unless asked: a FIFO there is refused, never waited for."""

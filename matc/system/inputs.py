@@ -23,6 +23,7 @@ from typing import Optional
 from matc.diagnostics import Diagnostic, diag
 from matc.display import display_path
 from matc.limits import MAX_DATA_BYTES, MAX_TEXT_BYTES
+from matc.system.run_state import current as current_run
 
 KINDS = ("mat", "json", "bytes", "vml")
 TEXT_KINDS = ("mat", "json")
@@ -129,8 +130,9 @@ def read_file(path: str, limit: int = MAX_DATA_BYTES, *, pipes: bool = False) ->
         st = os.stat(path)
         if not readable(st.st_mode):
             raise ReadError(_refusal(shown, st.st_mode, pipes))
-        if stat.S_ISFIFO(st.st_mode) and (st.st_dev, st.st_ino) in _PIPED:
-            return _piped(st)
+        piped = _pipes_read()
+        if stat.S_ISFIFO(st.st_mode) and (st.st_dev, st.st_ino) in piped:
+            return _piped(piped[st.st_dev, st.st_ino])
         flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0) | \
             getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_BINARY", 0)
         fd = os.open(path, flags)
@@ -142,10 +144,11 @@ def read_file(path: str, limit: int = MAX_DATA_BYTES, *, pipes: bool = False) ->
             raise ReadError(_refusal(shown, st.st_mode, pipes))
         if stat.S_ISFIFO(st.st_mode):
             try:
-                _PIPED[st.st_dev, st.st_ino] = _read_pipe(fd, limit, shown)
+                got = _read_pipe(fd, limit, shown)
             except ReadError as e:    # the same refusal next time, not a second wait
-                _PIPED[st.st_dev, st.st_ino] = e
-            return _piped(st)
+                got = e
+            piped[st.st_dev, st.st_ino] = got
+            return _piped(got)
         if st.st_size > limit:        # no need to read it to know
             raise ReadError(too_large(shown, limit))
         if _in_pseudo_filesystem(path):
@@ -160,15 +163,24 @@ def read_file(path: str, limit: int = MAX_DATA_BYTES, *, pipes: bool = False) ->
         os.close(fd)
 
 
-#: What each pipe read in this run held (or why it could not be read), by
-#: (device, inode): a pipe can be read only once, and a command may read its
-#: input more than once (bake reads a VML input's bitmaps apart from its
-#: materials; lint reads again what it could not read the first time).
-_PIPED: dict = {}
+#: What pipes read outside any run held (code below the commands and the
+#: library calling read_file itself); a run keeps its own (_pipes_read).
+_PIPED_OUTSIDE_RUNS: dict = {}
 
 
-def _piped(st) -> bytes:
-    got = _PIPED[st.st_dev, st.st_ino]
+def _pipes_read() -> dict:
+    """What each pipe read in this run held (or why it could not be read), by
+    (device, inode): a pipe can be read only once, and a command may read its
+    input more than once (bake reads a VML input's bitmaps apart from its
+    materials; lint reads again what it could not read the first time).  The
+    run's own (matc.system.run_state: a command, a library call, a language
+    server request), so a process that lives on neither keeps every pipe's
+    bytes nor answers a later run's pipe with an earlier one's."""
+    state = current_run()
+    return _PIPED_OUTSIDE_RUNS if state is None else state.pipes
+
+
+def _piped(got) -> bytes:
     if isinstance(got, ReadError):
         raise got
     return got

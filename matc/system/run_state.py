@@ -32,6 +32,9 @@ class RunState:
     #: (name, text) of an imported file -> its parse (module, syntax
     #: diagnostics): a thousand files importing common.mat parse it once
     parsed_imports: dict = field(default_factory=dict)
+    #: (st_dev, st_ino) of each pipe read -> its bytes, or the ReadError
+    #: reading it gave (matc.system.inputs.read_file: a pipe is read once)
+    pipes: dict = field(default_factory=dict)
 
 
 _CURRENT: ContextVar[Optional[RunState]] = ContextVar("matc_run_state", default=None)
