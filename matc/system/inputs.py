@@ -17,16 +17,19 @@ import stat
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 from typing import Optional
 
 from matc.diagnostics import Diagnostic, diag
 from matc.display import display_path
 from matc.limits import MAX_DATA_BYTES, MAX_TEXT_BYTES
+from matc.system.run_state import current as current_run
 
 KINDS = ("mat", "json", "bytes", "vml")
 TEXT_KINDS = ("mat", "json")
-_EXT = {".mat": "mat", ".json": "json", ".bin": "bytes", ".bytes": "bytes", ".verse": "bytes",
-        ".vml": "vml", ".xml": "vml"}
+#: File name extension -> the kind of input it is (any other: the content decides, see sniff).
+KIND_OF_EXTENSION = MappingProxyType({".mat": "mat", ".json": "json", ".bin": "bytes", ".bytes": "bytes",
+                                      ".verse": "bytes", ".vml": "vml", ".xml": "vml"})
 
 _NOT_REGULAR = ((stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"),
                 (stat.S_ISBLK, "a block device"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
@@ -71,7 +74,7 @@ def read_source(src, limit: int = MAX_DATA_BYTES) -> bytes:
     if isinstance(src, Source):
         data = src.read()
         if len(data) > limit:
-            raise ReadError(_too_large(display_path(src.name), limit))
+            raise ReadError(too_large(display_path(src.name), limit))
         return data
     return read_file(os.fspath(src), limit, pipes=True)
 
@@ -127,8 +130,9 @@ def read_file(path: str, limit: int = MAX_DATA_BYTES, *, pipes: bool = False) ->
         st = os.stat(path)
         if not readable(st.st_mode):
             raise ReadError(_refusal(shown, st.st_mode, pipes))
-        if stat.S_ISFIFO(st.st_mode) and (st.st_dev, st.st_ino) in _PIPED:
-            return _piped(st)
+        piped = _pipes_read()
+        if stat.S_ISFIFO(st.st_mode) and (st.st_dev, st.st_ino) in piped:
+            return _piped(piped[st.st_dev, st.st_ino])
         flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0) | \
             getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_BINARY", 0)
         fd = os.open(path, flags)
@@ -140,12 +144,13 @@ def read_file(path: str, limit: int = MAX_DATA_BYTES, *, pipes: bool = False) ->
             raise ReadError(_refusal(shown, st.st_mode, pipes))
         if stat.S_ISFIFO(st.st_mode):
             try:
-                _PIPED[st.st_dev, st.st_ino] = _read_pipe(fd, limit, shown)
+                got = _read_pipe(fd, limit, shown)
             except ReadError as e:    # the same refusal next time, not a second wait
-                _PIPED[st.st_dev, st.st_ino] = e
-            return _piped(st)
+                got = e
+            piped[st.st_dev, st.st_ino] = got
+            return _piped(got)
         if st.st_size > limit:        # no need to read it to know
-            raise ReadError(_too_large(shown, limit))
+            raise ReadError(too_large(shown, limit))
         if _in_pseudo_filesystem(path):
             raise ReadError(f"cannot read {shown}: it is a kernel pseudo-file, not a material file")
         data = _read_bounded(lambda n: os.read(fd, n), limit, shown)
@@ -158,15 +163,24 @@ def read_file(path: str, limit: int = MAX_DATA_BYTES, *, pipes: bool = False) ->
         os.close(fd)
 
 
-#: What each pipe read in this run held (or why it could not be read), by
-#: (device, inode): a pipe can be read only once, and a command may read its
-#: input more than once (bake reads a VML input's bitmaps apart from its
-#: materials; lint reads again what it could not read the first time).
-_PIPED: dict = {}
+#: What pipes read outside any run held (code below the commands and the
+#: library calling read_file itself); a run keeps its own (_pipes_read).
+_PIPED_OUTSIDE_RUNS: dict = {}
 
 
-def _piped(st) -> bytes:
-    got = _PIPED[st.st_dev, st.st_ino]
+def _pipes_read() -> dict:
+    """What each pipe read in this run held (or why it could not be read), by
+    (device, inode): a pipe can be read only once, and a command may read its
+    input more than once (bake reads a VML input's bitmaps apart from its
+    materials; lint reads again what it could not read the first time).  The
+    run's own (matc.system.run_state: a command, a library call, a language
+    server request), so a process that lives on neither keeps every pipe's
+    bytes nor answers a later run's pipe with an earlier one's."""
+    state = current_run()
+    return _PIPED_OUTSIDE_RUNS if state is None else state.pipes
+
+
+def _piped(got) -> bytes:
     if isinstance(got, ReadError):
         raise got
     return got
@@ -241,11 +255,12 @@ def _read_bounded(read, limit: int, shown: str) -> bytes:
         chunks.append(chunk)
         total += len(chunk)
     if total > limit:
-        raise ReadError(_too_large(shown, limit))
+        raise ReadError(too_large(shown, limit))
     return b"".join(chunks)
 
 
-def _too_large(shown: str, limit: int) -> str:
+def too_large(shown: str, limit: int) -> str:
+    """What E112 says of the input ``shown`` past ``limit`` bytes (read_file's own refusal)."""
     return f"cannot read {shown}: it is larger than {_mib(limit)}, the most matc reads"
 
 
@@ -296,10 +311,18 @@ def decode_text(data: bytes, name: str) -> tuple[Optional[str], list[Diagnostic]
                            Span(name, line, col, line, col + 1))]
 
 
+def kind_by_extension(path: str) -> Optional[str]:
+    """The kind of input (KINDS) ``path``'s extension says it is, or None where
+    it says nothing (the content then decides: sniff)."""
+    return KIND_OF_EXTENSION.get(Path(path).suffix.lower())
+
+
 def sniff(path: str, data: bytes) -> str:
-    ext = Path(path).suffix.lower()
-    if ext in _EXT:
-        return _EXT[ext]
+    """The kind of input ``path`` holding ``data`` is: its extension's, else
+    what its first bytes look like."""
+    kind = kind_by_extension(path)
+    if kind is not None:
+        return kind
     data = without_bom(data)
     head = data.lstrip()[:64]
     if head.startswith(b"{"):
@@ -315,5 +338,6 @@ def sniff(path: str, data: bytes) -> str:
     return "mat"
 
 
-def _limit(kind: Optional[str]) -> int:
+def read_limit(kind: Optional[str]) -> int:
+    """The most bytes matc reads of an input of ``kind``: text or data (matc.limits)."""
     return MAX_TEXT_BYTES if kind in TEXT_KINDS else MAX_DATA_BYTES
