@@ -117,6 +117,29 @@ def test_packed_maps_hold_their_channels():
     assert np.allclose(px["urp_metallic"], np.stack([m, m, m, 1 - r], -1))
 
 
+def test_a_sets_lighting_variants_compute_what_they_share_once(tmp_path, compiled):
+    """Every variant but the albedo's turns the light black, so ``stone * light`` is one fragment for
+    all of them; a lobe without fragments (no transparency) is the colour with the lighting off, its
+    weight a constant 0, not a walk of that variant again minus itself."""
+    from matc.ir.context import BakeContext
+    from matc.ir.fragments import Color, fragment_key
+    from matc.run.maps import plan_set
+    material = compiled("material m {\n    uv = geometry(\"map_u\", \"map_v\", \"\")\n"
+                        "    mask = noise(perlin, uv * 3)\n    stone = noise(perlin, uv * 8) * rgb(0.5, 0.4, 0.3)\n"
+                        "    shine = mix(reflection(falloff: 0.1) * rgb(1, 0.7, 0.2), reflection(falloff: 0.5), mask)\n"
+                        "    output color(front: mix(stone * light(), shine, mask))\n}\n", tmp_path)
+    plan = plan_set(material, ["albedo", "roughness", "metallic", "orm"], "front", BakeContext())
+    added = [f for fid, f in plan.material.fragments.items() if fid not in material.fragments]
+    keys = [(fragment_key(f), f.span, f.name) for f in added]
+    assert len(keys) == len(set(keys))
+    inputs = next(m.inputs for m in plan.maps if m.name == "metallic")
+    assert plan.material.fragments[inputs[2]] == Color(red=0.0, green=0.0, blue=0.0)
+    # a variant's copy of stone * light: the albedo's (light white) and one for the rest (light black)
+    muls = [f for f in added if getattr(f, "data_a", None) is not None and
+            material.fragments.get(f.data_a) is not None and type(material.fragments[f.data_a]).__name__ == "Blender"]
+    assert len(muls) == 2, muls
+
+
 def test_blended_roughness_names_the_fragments():
     res = _baked(_material("reflection(falloff: 0.2) * 0.5 + transparency(falloff: 0.6, ior: 1.4) * 0.5"),
                  ["orm", "ior"])

@@ -31,7 +31,7 @@ from typing import Optional
 
 from matc.diagnostics import MatcError, diag
 from matc.ir.fragments import (Alternative, Blender, BlendType, Color, Light, Material, Reflection, Transparency,
-                               Volume, link_fields, relink)
+                               Volume, fragment_key, link_fields, relink)
 from matc.ir.printer import describe
 from matc.ir.context import BakeContext
 from matc.semantics.table import affine_in, meaning, read_links
@@ -178,13 +178,26 @@ class _Builder:
         self.fragments = dict(material.fragments)
         self.choices: dict = {}
         self.variants: dict = {}        # (root, key) -> the variant's root: each made once for all maps
+        self.added: dict = {}           # what an added fragment computes -> its id
         self.next_id = max(self.fragments, default=-1) + 1
         self.context = context
 
     def add(self, frag) -> int:
+        """``frag``'s id: a new one, or that of the fragment added before that computes the same of the
+        same inputs (one band's walk computes it once).  Variants copy much alike: every variant but the
+        albedo's turns the light black, so ``stone * light`` is one ``stone * black`` for all of them, and a
+        lobe without fragments (a set's transmission where no transparency is) is the whole "off"
+        variant, whose weight is then 0.  A fragment whose value depends on its id (a noise's tiling,
+        an alternative's choice) is never shared."""
+        key = None if isinstance(frag, Alternative) or meaning(frag).scene_args else \
+            (fragment_key(frag), frag.span, frag.name)
+        if key in self.added:
+            return self.added[key]
         fid = self.next_id
         self.next_id += 1
         self.fragments[fid] = frag
+        if key is not None:
+            self.added[key] = fid
         return fid
 
     def variant(self, root: int, constants, key=None) -> int:
@@ -214,9 +227,9 @@ class _Builder:
                 new = Color(red=r, green=g, blue=b, span=frag.span, name=frag.name)
             else:
                 new = relink(frag, copies)
-                if isinstance(frag, Alternative):       # the copy takes the original's path
-                    self.choices[self.next_id] = self.context.choice(fid, frag.name)
             copies[fid] = self.add(new)
+            if isinstance(frag, Alternative):       # the copy takes the original's path
+                self.choices[copies[fid]] = self.context.choice(fid, frag.name)
         return copies[root]
 
     def plan(self, maps: tuple, warnings: list) -> SetPlan:
