@@ -1,4 +1,4 @@
-"""A bake file is written on a thread of its own while the next bands are
+"""A bake's files are written on a thread of their own (one for a set) while the next bands are
 evaluated: the bytes are those of a serial write, the writer's errors reach
 the caller, and an interrupted bake leaves neither a file nor the thread."""
 from __future__ import annotations
@@ -111,3 +111,25 @@ def test_abandon_returns_when_the_writer_thread_missed_its_wakeup(tmp_path):
     threading.Thread(target=lambda: (w.abandon(), done.set()), daemon=True).start()
     assert done.wait(60), "abandon() waits for a writer thread that is never woken"
     assert not w.thread.is_alive()
+
+
+def test_a_sets_files_share_one_writer_thread_and_hold_a_serial_writes_bytes(tmp_path, material):
+    """A thread a file spent a set's time passing the GIL between them: one writes every file's bands
+    in turn, each file the bytes that writing it alone gives."""
+    from matc.run.maps import MapOptions, plan_set
+    from matc.run.set_baker import SetBake, bake_set_plan
+    m = material(SOURCE)
+    s = BakeSettings(width=40, height=30, engine="numpy")
+    maps = ("albedo", "color", "roughness")
+    seen = []
+    paths = {n: str(tmp_path / f"{n}.png") for n in maps}
+    plan = plan_set(m, maps, "front", BakeContext())
+    bake_set_plan(SetBake(plan, s, MapOptions(), m.name), paths, band_points=40 * 2,
+                  progress=lambda done, total: seen.append(len(writer_threads())))
+    assert seen and set(seen) == {1} and writer_threads() == []
+    for n in maps:      # each as a bake of that map alone writes it
+        alone = tmp_path / "alone" / f"{n}.png"
+        alone.parent.mkdir(exist_ok=True)
+        bake_set_plan(SetBake(plan_set(m, (n,), "front", BakeContext()), s, MapOptions(), m.name),
+                      {n: str(alone)}, band_points=40 * 2)
+        assert alone.read_bytes() == (tmp_path / f"{n}.png").read_bytes(), n

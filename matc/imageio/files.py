@@ -323,17 +323,21 @@ class ImageWriter:
 
 
 class BehindWriter:
-    """An ImageWriter fed from a thread of its own: bands are handed over in order
+    """ImageWriters fed from one thread of their own: bands are handed over in order
     and written while the engine computes the next ones (the GL engine's
     dispatch blocks the calling thread, so writing there would leave the
     write's CPU time serial; OpenImageIO releases the GIL while it encodes).
-    At most ``depth`` bands wait, so memory stays bounded.  The writer's
-    error is raised on the calling thread, at the next band or at finish."""
+    A texture set's files share the one thread, each band's maps written in
+    turn: a thread a file (six for a PNG set of albedo, normal, height,
+    roughness, metallic and ORM) spent their time passing the GIL between them
+    (bench_pbr's set at 2048², CPU s, best of 6 on a loaded two-core host:
+    1.98 with six threads, 1.74 with one, wall 2.40 and 1.76 s).  At most ``depth`` bands wait, so memory stays bounded.  A
+    writer's error is raised on the calling thread, at the next band or at finish."""
 
-    def __init__(self, writer: ImageWriter, depth: int = 2):
+    def __init__(self, *writers: ImageWriter, depth: int = 2):
         import queue
         import threading
-        self.writer = writer
+        self.writers = writers
         self.waiting = queue.Queue(maxsize=depth)
         self.error: Optional[BaseException] = None
         self.dropping = False           # abandoned: take bands off the queue, write none
@@ -358,7 +362,9 @@ class BehindWriter:
                 return
             if self.error is None and not self.dropping:
                 try:
-                    self.writer.write(*band)
+                    y0, y1, pixels = band
+                    for writer, px in zip(self.writers, pixels):
+                        writer.write(y0, y1, px)
                 except BaseException as e:      # handed to the calling thread
                     self.error = e
 
@@ -366,9 +372,10 @@ class BehindWriter:
         if self.error is not None:
             raise self.error
 
-    def write(self, y0: int, y1: int, px: np.ndarray):
+    def write(self, y0: int, y1: int, *pixels: np.ndarray):
+        """Rows ``y0`` to ``y1`` of each writer's image, in the writers' order."""
         self._raise()
-        self.waiting.put((y0, y1, px))
+        self.waiting.put((y0, y1, pixels))
 
     def finish(self):
         """Wait until every band is written; raise the writer's error."""

@@ -181,7 +181,7 @@ class _Sink:
     channels: tuple
     height: bool                            # a height map (its own default bit depth)
     meta: dict
-    writer: Optional[object] = None         # a BehindWriter, streaming
+    writer: Optional[object] = None         # an ImageWriter, streamed on the set's writer thread
     tmp: Optional[str] = None               # the temporary file it writes, renamed at the end
     whole: Optional[np.ndarray] = None      # the map held until the end (baked to arrays)
     spool: Optional[HeightSpool] = None     # a height map's bands, until its range is known
@@ -238,27 +238,40 @@ def _sinks(job: SetBake, to_arrays: bool, engine: str) -> dict:
     return sinks
 
 
+@dataclass
+class _Writing:
+    """The set's streamed files: their writers in the sinks' order, and the one thread behind them."""
+    names: list = field(default_factory=list)       # the maps streamed, in the writers' order
+    writers: list = field(default_factory=list)     # their ImageWriters, each as it opened
+    behind: Optional[BehindWriter] = None           # the thread that writes them, once it started
+
+    def abandon(self):
+        """Stop the thread and discard every file; their own errors do not matter."""
+        if self.behind is not None:
+            self.behind.abandon()
+        for w in self.writers:
+            w.abandon()
+
+
 def _open_sinks(stack: contextlib.ExitStack, plan: SetPlan, sinks: dict, paths: dict, settings: BakeSettings,
-                follow_links: bool, behind: list) -> None:
-    """Each file's writer (a height's spool, until its range is known); each
-    writer behind goes into ``behind`` as it starts (to be stopped on failure)."""
+                follow_links: bool, writing: _Writing) -> None:
+    """Each file's writer (a height's spool, until its range is known), each into ``writing`` as it
+    opens (to be abandoned on failure), then the one thread that writes them all."""
     for name, sink in sinks.items():
         if name in _heights(plan):      # a height's range is known at the end
             sink.spool = HeightSpool(paths[name], settings.dtype, len(sink.channels), settings.width)
             stack.callback(sink.spool.close)
         else:
-            writer = _open(stack, paths[name], sink, settings, follow_links)
-            try:
-                sink.writer = BehindWriter(writer)
-            except BaseException:       # a signal before its thread started: the file is discarded here
-                writer.abandon()
-                raise
-            behind.append(sink.writer)
+            sink.writer = _open(stack, paths[name], sink, settings, follow_links)
+            writing.names.append(name)
+            writing.writers.append(sink.writer)
+    if writing.writers:
+        writing.behind = BehindWriter(*writing.writers)
 
 
-def _stream(bands, settings: BakeSettings, sinks: dict, meters: dict,
+def _stream(bands, settings: BakeSettings, sinks: dict, meters: dict, writing: _Writing,
             progress: Optional[Callable[[int, int], None]]) -> None:
-    """Every band of the set into its sinks (and the seam meters)."""
+    """Every band of the set into its sinks (and the seam meters), the streamed files' on the writer thread."""
     for y0, y1, band in bands:
         for name, sink in sinks.items():
             sink.same.add(band[name])
@@ -266,8 +279,8 @@ def _stream(bands, settings: BakeSettings, sinks: dict, meters: dict,
                 sink.whole[y0:y1] = band[name]
             elif sink.spool is not None:
                 sink.spool.write(band[name])
-            else:
-                sink.writer.write(y0, y1, band[name])
+        if writing.behind is not None:
+            writing.behind.write(y0, y1, *(band[name] for name in writing.names))
         for name, meter in meters.items():
             meter.add(band[name])
         if progress is not None:
@@ -339,20 +352,18 @@ def _write_all(stack: contextlib.ExitStack, job: SetBake, bands, sinks: dict, pa
     abandoned; the meters of the seams measured on the way."""
     # where the analysis could not show the set tiles, its packages go by the seam measured here
     meters = {m.name: SeamMeter() for m in job.plan.maps} if job.plan.tiles is False else {}
-    behind: list = []
+    writing = _Writing()
     try:
         if paths is not None:
-            _open_sinks(stack, job.plan, sinks, paths, job.settings, follow_links, behind)
-        _stream(bands, job.settings, sinks, meters, progress)
-        for b in behind:
-            b.finish()
+            _open_sinks(stack, job.plan, sinks, paths, job.settings, follow_links, writing)
+        _stream(bands, job.settings, sinks, meters, writing, progress)
+        if writing.behind is not None:
+            writing.behind.finish()
     except BaseException:
-        for b in behind:
-            b.abandon()
-            b.writer.abandon()          # the files are discarded; their own errors do not matter
+        writing.abandon()
         raise
-    for b in behind:
-        b.writer.close()
+    for w in writing.writers:
+        w.close()
     _finish_heights(job.plan, sinks, job.options)
     return meters
 
