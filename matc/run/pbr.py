@@ -112,7 +112,7 @@ class LobePixels:
             self.known[key] = mean if q == 1 else mean / q      # at most the largest channel: finite
         return self.known[key]
 
-    def _scaled_sum(self, *planes) -> tuple:
+    def _scaled_sum(self, *planes, count: int = 0) -> tuple:
         """(q, the sum of ``planes`` times q): q is 1 or, where the sum overflows (weights near the
         format's maximum: a colour of 1e38s), the power of two that keeps it finite; a power of two scales
         exactly, so a share of sums scaled alike is what it is, not inf / inf = NaN.  (Overflow is raised,
@@ -121,7 +121,7 @@ class LobePixels:
             with np.errstate(over="raise"):
                 return 1, sum(planes[1:], planes[0])
         except FloatingPointError:
-            q = self.dtype.type(_power_of_two_below(1.0 / len(planes)))
+            q = self.dtype.type(_power_of_two_below(1.0 / (count or len(planes))))
             return q, sum((p * q for p in planes[1:]), planes[0] * q)
 
     def dielectric(self) -> np.ndarray:
@@ -138,7 +138,10 @@ class LobePixels:
 
     def fraction(self, x) -> np.ndarray:
         if "sum" not in self.known:     # S, times q where it overflows
-            self.known["sum"] = self._scaled_sum(self.mag(self.a), self.mag(self.metal()), self.mag(self.t))
+            # no transmission (every T +-0: |T| is +0, which adds nothing to sums of magnitudes): two planes
+            # summed, not three, scaled as three would be; the same bits, a third of S's passes fewer
+            lobes = (self.a, self.metal()) if not self.t.any() else (self.a, self.metal(), self.t)
+            self.known["sum"] = self._scaled_sum(*map(self.mag, lobes), count=3)
         q, s = self.known["sum"]
         with np.errstate(all="ignore"):
             share = (self.mag(x) if q == 1 else self.mag(x) * q) / s
