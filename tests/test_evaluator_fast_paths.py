@@ -78,6 +78,32 @@ def test_where_of_a_uniform_condition_is_where():
     assert xp.where(np.zeros(5, bool), ints, 0).tolist() == [0] * 5
 
 
+def test_fades_of_one_control_compute_its_parts_once_and_give_the_plain_fades_bits():
+    """A set's lighting variants fade by the same mask one after another: the mask's 1 - c, c == 1 and
+    c == 0 are computed once, and each fade has the bits of the plain computation (a namespace without
+    fade_control), the control's ends, NaN and a signed zero included."""
+    from matc.ir.fragments import Blender, BlendType
+    from matc.semantics.arithmetic import blend
+
+    class Plain(NumpyMath):
+        fade_control = None
+    xp, plain = NumpyMath(np.float32), Plain(np.float32)
+    c = np.array([0.0, -0.0, 1.0, 0.3, np.nan, 0.7, 2.0, 1e-30], dtype=np.float32)
+    a = np.array([1.1, 2.0, -3.0, np.inf, 4.0, -0.0, 0.5, 7.0], dtype=np.float32)
+    b = np.linspace(-1, 1, 8).astype(np.float32)
+    fade = Blender(BlendType.FADE)
+    first = blend(xp, fade, (a, b, a), (b, b, np.float32(-0.5)), (c, c, c))
+    parts = xp.fade_control(c)
+    assert xp.fade_control(c) is parts
+    again = blend(xp, fade, (b, a, a), (a, np.float32(3), b), (c, c, c))
+    for got, x, y in ((first, (a, b, a), (b, b, np.float32(-0.5))), (again, (b, a, a), (a, np.float32(3), b))):
+        want = blend(plain, fade, x, y, (c, c, c))
+        assert all(np.array_equal(bits(g), bits(w)) for g, w in zip(got, want))
+    for k in range(NumpyMath.FADE_CONTROLS + 1):    # the oldest controls' parts go
+        xp.fade_control(np.full(3, k, dtype=np.float32))
+    assert xp.fade_control(c) is not parts and len(xp._controls) <= NumpyMath.FADE_CONTROLS
+
+
 def test_plane_noise_tables_tell_signed_zeros_apart():
     x = np.linspace(-3, 3, 97, dtype=np.float32)
     for z in (np.float32(0.0), np.float32(-0.0), np.float32(-0.0), np.float32(0.25)):

@@ -69,6 +69,13 @@ class BlendOp:
 
 
 def _fade(xp, a, b, c):
+    # A namespace may keep a control's parts for the fades that share it (numpy_xp's fade_control: a
+    # set's lighting variants fade by one mask); the others compute them here, in this order (the
+    # recorder binds its temporaries as they come).
+    parts = getattr(xp, "fade_control", None)
+    if parts is not None:
+        rest, is_one, is_zero = parts(c)
+        return xp.where(is_one, a, xp.where(is_zero, b, a * c + b * rest))
     mixed = a * c + b * (1.0 - c)
     return xp.where(c == 1.0, a, xp.where(c == 0.0, b, mixed))
 

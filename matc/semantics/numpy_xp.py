@@ -19,6 +19,25 @@ class NumpyMath:
 
     def __init__(self, dtype):
         self.dtype = np.dtype(dtype)
+        self._controls: dict = {}       # id(control) -> (control, its fade parts): fade_control's
+
+    #: How many fade controls' parts are kept (the last ones asked): a texture set's lighting variants
+    #: fade by the same mask, one after the other, and the memory they hold stays a few arrays.
+    FADE_CONTROLS = 4
+
+    def fade_control(self, c):
+        """(1 - c, c == 1, c == 0) of a fade's control ``c``, computed once for every fade of one
+        evaluation that reads the same array (matc.semantics.arithmetic's fade asks for them where its
+        namespace has this: every lighting variant of a set (matc.run.maps) copies the fades of the
+        colour, all of one mask).  The same arrays as computed each time, so the same bits."""
+        if not isinstance(c, np.ndarray):
+            return 1.0 - c, c == 1.0, c == 0.0
+        got = self._controls.get(id(c))
+        if got is None or got[0] is not c:      # an id is only its array's while the array is kept
+            if len(self._controls) >= self.FADE_CONTROLS:
+                self._controls.pop(next(iter(self._controls)))
+            got = self._controls[id(c)] = (c, (1.0 - c, c == 1.0, c == 0.0))
+        return got[1]
 
     def const(self, x):
         return self.dtype.type(x)
