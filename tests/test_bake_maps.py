@@ -325,6 +325,11 @@ def test_a_single_bake_of_any_map_is_the_sets_map():
     for name in ("albedo", "roughness", "height"):
         single = matc.bake_texture(matc.Source(NOISY, "m.mat"), settings=small(label=name), context=LIGHTS)
         assert single.ok and np.array_equal(single.pixels, want[name]), (name, single.diagnostics)
+    # beside a normal, the height is the walk's framed heights (one sample a pixel): the same bits
+    for samples in (1, 4):
+        alone = baked(NOISY, ["height"], context=LIGHTS, samples=samples).pixels["m"]["height"]
+        framed = baked(NOISY, ["albedo", "normal", "height"], context=LIGHTS, samples=samples).pixels["m"]["height"]
+        assert alone.tobytes() == framed.tobytes(), samples
     lacks = matc.bake_texture(matc.Source(NOISY, "m.mat"), settings=small(label="nosuch"))
     assert [d.code for d in lacks.diagnostics] == ["E701"]      # neither a label nor a map: as it always was
     from matc.run.runs import prepare_bake

@@ -160,18 +160,21 @@ def compose_band(plan: SetPlan, settings: BakeSettings, options: MapOptions, row
     of the displacement's heights at the samples framed by their ring
     (``heights``, from set_band's walk; numpy's walk of the slope root alone
     where another engine made ``got``, so a normal is the same on every engine)."""
-    slopes = None
+    slopes, walked = None, heights is not None
     if plan.slope_root is not None:
         if heights is None:
             _, heights = _walk(plan, settings, rows, [plan.slope_root])
         slopes = normal_from_samples(heights, settings, options)
+    # one sample a pixel: the walk's framed heights hold the height map's pixels, the same height_of of the
+    # same values (box_filter's identity); another engine's height is its own, not numpy's
+    inner = heights[1:-1, 1:-1, None] if walked and settings.samples == 1 else None
     out: dict = {}
     shared: dict = {}       # what the band's derived maps have in common (matc.run.pbr)
     for m in plan.maps:
         if m.kind == "normal":
             out[m.name] = slopes
         elif m.kind == "height":
-            out[m.name] = height_of(got[m.root])[..., None]
+            out[m.name] = inner if inner is not None and m.root == plan.slope_root else height_of(got[m.root])[..., None]
         elif m.kind == "derived":
             out[m.name] = m.derive.pixels([got[r] for r in m.inputs], shared)
         else:
