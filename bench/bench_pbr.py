@@ -15,6 +15,17 @@ encodes six PNGs instead of one (about 0.2 to 0.7 s a megapixel each on
 one core), which no sharing of the evaluation saves; to memory the ratio is
 the evaluation's.  --repeat takes the best of several runs of each, the
 albedo's and the set's in turns (the same load on a shared machine).
+
+Where the time goes (2048², CPU s in one warm process, a quiet moment of a
+two-core host): the albedo alone 0.47, of which its walk 0.29 and its PNG
+0.09 (0.05 to bytes) on the writer thread.  The set's five data maps' PNGs
+alone take 0.35 (the 16-bit height 0.15, ORM 0.08, normal 0.06, metallic
+0.04, roughness 0.02) and their conversion to integers 0.09: the albedo's
+whole bake again before anything is evaluated, so to files the CPU ratio
+stays above 2x however little the evaluation adds; only the wall time,
+where the writer thread has a core of its own, can come under it.  The
+height's PNG is written last (its range is known at the end), on the
+calling thread.
 """
 from __future__ import annotations
 
