@@ -400,6 +400,47 @@ def test_a_re_push_reads_each_node_once_and_mends_what_another_client_changed(ve
     assert verse_host.received["node_subscribe"] - subscribed == 2      # the listing, and the read-back
 
 
+def test_a_re_push_of_an_edited_material_changes_the_fragment_in_place(verse_host, tmp_path):
+    # Found by hand against the reference server: a re-push of a material with one constant
+    # changed gave the colour a new id, so everything above it changed too (a 10,000-fragment
+    # chain: 6,670 commands); the held graph's positions keep them where they were: one command.
+    f = tmp_path / "m.mat"
+    f.write_text(ONE % "0.1")
+    assert matc("push", f, "--server", verse_host.server, env=CREDS).returncode == 0
+    f.write_text(ONE % "0.7")
+    received = sum(verse_host.received[k] for k in ("m_fragment_create", "m_fragment_destroy"))
+    r = matc("push", f, "--server", verse_host.server, "-f", "json", env=CREDS, text=True)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["materials"][0]["commands"] == 1
+    assert sum(verse_host.received[k] for k in ("m_fragment_create", "m_fragment_destroy")) - received == 1
+    m = _material(ONE % "0.7", tmp_path, "n.mat")
+    assert verse_host.fragment_commands("m") == [c.data for c in material_commands(m, verse_host.node_id("m"))]
+
+
+def test_place_on_a_held_node_keeps_the_graph_positions_of_changed_fragments(tmp_path):
+    from matc.ir.fragments import Material
+    from matc.ir.graph import same_graph
+    from matc.readers.wire import read_fragment_command
+
+    def chain(first):
+        terms = [f"rgb({first}, 0.1, 0.5) * light()"] + [f"rgb(0.0{i}, 0.{i}, 0.5) * light()" for i in range(2, 9)]
+        return "material m {\n    output color(front: " + " + ".join(terms) + ")\n}\n"
+
+    def mirror(slots):
+        return {fid: read_fragment_command(cmd, 0).fragment for fid, cmd in slots.items()}
+
+    old, new = _material(chain("0.01"), tmp_path), _material(chain("0.07"), tmp_path, "n.mat")
+    held = sync.place(old, 3, {}).slots
+    assert sync.differences(sync.place(new, 3, held, held_fragments=mirror(held)), held) == ([1], [])
+    # without the held graph, the changed colour moves, and everything above it with it
+    create, destroy = sync.differences(sync.place(new, 3, held), held)
+    assert len(create) > 1 and destroy
+    # a held graph of another shape: the ids chosen still make exactly the material
+    held = sync.place(_material(ONE % "0.5", tmp_path, "o.mat"), 3, {}).slots
+    lay = sync.place(new, 3, held, held_fragments=mirror(held))
+    assert same_graph(Material("m", mirror(lay.slots)), new)
+
+
 @pytest.mark.slow
 def test_push_of_the_stdlib_through_a_lossy_proxy_converges(verse_host, lossy_proxy):
     r = matc("push", *STDLIB, "--server", lossy_proxy.server, "-f", "json", "--timeout", "10", env=CREDS, text=True)

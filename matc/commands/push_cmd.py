@@ -69,7 +69,8 @@ def _push(session, materials, names, report, t0) -> None:
     from matc.verse import sync
     report["connect_seconds"] = round(time.monotonic() - t0, 4)
     found, missing = session.open_nodes(names)
-    work = [(found[name], sync.place(m, found[name].node_id, found[name].slots)) for m, name in zip(materials, names)]
+    work = [(found[name], sync.place(m, found[name].node_id, found[name].slots,
+                                          held_fragments=found[name].fragments)) for m, name in zip(materials, names)]
     for m, name, got in zip(materials, names, sync.push_all(session, work)):
         report["materials"].append({
             "material": m.name, "node": name, "node_id": got.node_id, "created": name in missing,

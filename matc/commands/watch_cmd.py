@@ -83,7 +83,7 @@ class _Watcher:
         for name, m in self.materials.items():
             node = found[name]
             prev = self.layouts.get(name)
-            self.layouts[name] = sync.place(m, node.node_id, node.slots, prev)
+            self.layouts[name] = sync.place(m, node.node_id, node.slots, prev, held_fragments=node.fragments)
             work.append((node, self.layouts[name]))
         results = sync.push_all(s, work)
         self.nodes = found

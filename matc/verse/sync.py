@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 from matc.backends.wire import NO_LINK, fragment_create, ordered_fragments
-from matc.ir.fragments import Material
+from matc.ir.fragments import Material, Output, is_id, link_fields
 from matc.verse.mirror import TABLE_STEP, Expected, MaterialNode
 from matc.verse.session import Session
 from matc.verse.transport import fail
@@ -41,14 +41,21 @@ def _content(command: bytes) -> bytes:
     return command[:5] + command[7:]
 
 
-def place(material: Material, node_id: int, held: dict, previous: Optional[Layout] = None) -> Layout:
+def place(material: Material, node_id: int, held: dict, previous: Optional[Layout] = None,
+          held_fragments: Optional[dict] = None) -> Layout:
     """Fragment ids for ``material`` on a node that holds ``held`` (frag id ->
     bytes); ``previous``: the layout of the last push, whose graph ids a
-    changed fragment keeps."""
+    changed fragment keeps.  Without it, ``held_fragments`` (frag id ->
+    Fragment, the node's mirror) gives the graph positions: a fragment at the
+    place in the held graph where the material has a changed one is changed
+    in place, so the fragments above it keep their bytes and their ids."""
     by_content: dict[bytes, list[int]] = {}
     for fid in sorted(held):
         by_content.setdefault(_content(held[fid]), []).append(fid)
-    prev = previous.by_graph if previous is not None and previous.node_id == node_id else {}
+    if previous is not None and previous.node_id == node_id:
+        prev = previous.by_graph
+    else:
+        prev = _positions(material, held_fragments) if held_fragments else {}
     reserved = set(held) | set(prev.values())
     claimed: set[int] = set()
     out = Layout(node_id)
@@ -74,6 +81,38 @@ def place(material: Material, node_id: int, held: dict, previous: Optional[Layou
         out.by_graph[gid] = fid
         out.slots[fid] = fragment_create(node_id, fid, frag, out.by_graph)
         out.fragments[fid] = frag
+    return out
+
+
+def _positions(material: Material, held: dict) -> dict:
+    """Graph id -> the held fragment id at the same place in the held graph:
+    outputs paired by label (then in order), then, down from each pair of
+    the same type, the fragments their same link fields name."""
+    out: dict[int, int] = {}
+    used: set[int] = set()
+    held_outputs = [fid for fid in sorted(held) if isinstance(held[fid], Output)]
+    todo = []
+    for gid, frag in material.fragments.items():
+        if not isinstance(frag, Output):
+            continue
+        fid = next((f for f in held_outputs if f not in used and held[f].label == frag.label),
+                   next((f for f in held_outputs if f not in used), None))
+        if fid is not None:
+            out[gid] = fid
+            used.add(fid)
+            todo.append((gid, fid))
+    while todo:
+        gid, fid = todo.pop()
+        mine, theirs = material.fragments[gid], held[fid]
+        if type(mine) is not type(theirs):
+            continue
+        for name in link_fields(mine):
+            g, f = getattr(mine, name), getattr(theirs, name)
+            if is_id(g) and is_id(f) and g in material.fragments and f in held \
+                    and g not in out and f not in used:
+                out[g] = f
+                used.add(f)
+                todo.append((g, f))
     return out
 
 
