@@ -142,7 +142,8 @@ def points_resources(interface: dict, records, context=None, material=None) -> t
     matc's own points-form SPIR-V, as the interface lays them out; each
     sampled image ("texture", its RGBA texels) as the wgpu engine fills it
     from ``context`` (a 1x1 blank where the context uses no image environment),
-    and an image environment's irradiance, ``material``'s as the engine has it."""
+    and an image environment's irradiance, ``material``'s as the engine has it;
+    matc_exact's zero (interface["vulkan"]["exact_zero"]) a buffer of zeros."""
     import struct
     import numpy as np
     from matc.engines.shader_inputs import scene_texture
@@ -154,6 +155,8 @@ def points_resources(interface: dict, records, context=None, material=None) -> t
     for image in interface["vulkan"]["samplers"]:
         got = scene_texture(image["name"], context) if context is not None else None
         res[(image["set"], image["binding"])] = ("texture", got[0] if got else np.zeros((1, 1, 4), np.float32))
+    exact = interface["vulkan"]["exact_zero"]      # matc_exact's zero: 0, as every engine binds it
+    res[(exact["set"], exact["binding"])] = ("read-only-storage", bytes(max(16, exact["size"])))
     pushed = interface["points"]["push_constants"]["size"]
     return res, struct.pack("<I", n).ljust(pushed, b"\0")
 
@@ -162,7 +165,7 @@ def run_points_spirv(device, spv: bytes, interface: dict, records, context=None,
     """The points form's SPIR-V on ``device``: (N, 3) float32 values of the
     (N, stride) float32 surface ``records``, bound as the interface says
     (scene block set 0 binding 0, images after it, points and values set 1,
-    count pushed)."""
+    count pushed, matc_exact's zero after the images)."""
     resources, pushed = points_resources(interface, records, context, material)
     return run_compute(device, spv, resources, pushed, records.shape[0], interface["points"]["local_size"][0])
 

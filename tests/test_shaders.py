@@ -369,23 +369,39 @@ def images(tmp_path_factory):
     return make.__wrapped__(tmp_path_factory)
 
 
+def _agree_bits(got, m, label, side, pts, ctx, what):
+    """test_wgpu_engine.agree's comparison for the SPIR-V's values ``got``: the
+    documented agreement with the float32 evaluator, and its bits wherever the
+    GL engine has them, where GL runs (the WGSL engine's proof)."""
+    import numpy as np
+    from test_glsl_gl import assert_close
+    from test_wgpu_engine import _gl_or_none, bits
+    from matc.engines.evaluate import evaluate
+    ref = evaluate(m, label, side, points=pts, context=ctx, dtype=np.float32).reshape(got.shape)
+    assert_close(got, ref, what)
+    gl = _gl_or_none()
+    if gl is None:
+        return
+    gl_exact = bits(gl.evaluate_gl(m, label, side, points=pts, context=ctx).reshape(got.shape)) == bits(ref)
+    wrong = gl_exact & (bits(got) != bits(ref))
+    assert not wrong.any(), f"{what}: {int(wrong.sum())} values where GL has the evaluator's bits and SPIR-V not"
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
 def test_spirv_on_wgpu_agrees_with_the_evaluator_for_every_stdlib_material(path, images):
     """Every stdlib material's points-form SPIR-V through wgpu, its bitmaps
     bound as sampled images, at the bake plane and the extremes, with and
-    without a sky and lights: the documented agreement with the float32
-    evaluator (test_glsl_gl.assert_close), not its bits; with an image
+    without a sky and lights, bit for bit as the wgpu engine's WGSL is: the
+    evaluator's bits wherever GL has them (_agree_bits); with an image
     environment too, at the plane (the image bound, its irradiance in the
-    scene block).  naga, wgpu's SPIR-V
-    reader, drops NoContraction (GLSL's precise), so the driver may fuse a
-    multiply and an add: on lavapipe brushed_metal is 1 ulp off the evaluator
-    at 169 of 1200 values where the GL and wgpu engines have its bits (the
-    WGSL pins the rounding itself, matc_exact)."""
-    import numpy as np
+    scene block).  naga, wgpu's SPIR-V reader, drops NoContraction (GLSL's
+    precise), so the Vulkan dialect pins the rounding as the WGSL does
+    (matc_exact, its zero bound as 0): before it, brushed_metal was 1 ulp off
+    the evaluator at 169 of 1200 values on lavapipe."""
     from shader_support import run_points_spirv, wgpu_device
-    from test_glsl_gl import CONTEXTS, _context_for, _extreme_points, _sides, assert_close
-    from matc.engines.evaluate import evaluate, plane_points
+    from test_glsl_gl import CONTEXTS, _context_for, _extreme_points, _sides
+    from matc.engines.evaluate import plane_points
     from matc.engines.gl_compute import _records
     need("glslangValidator", "spirv-val")
     device = wgpu_device()
@@ -407,8 +423,7 @@ def test_spirv_on_wgpu_agrees_with_the_evaluator_for_every_stdlib_material(path,
         for what, (pts, n) in sets:
             records = _records(m, pts, ctx, layout, n)
             got = run_points_spirv(device, res.output, res.interface, records, ctx, m)
-            ref = evaluate(m, label, side, points=pts, context=ctx, dtype=np.float32).reshape(n, 3)
-            assert_close(got, ref, f"{path.stem} {ctxname} {what}")
+            _agree_bits(got, m, label, side, pts, ctx, f"{path.stem} {ctxname} {what}")
 
 
 @pytest.mark.slow

@@ -4,6 +4,12 @@ The recording (``record.Recorder``) decides what is computed and in which
 order; a dialect only says how one language writes it: a local, a literal, a
 choice, a conversion, a uniform, a texel fetch.  matc.backends.wgsl's dialect
 is the second one: the same recording printed as WGSL.
+
+Where a language's ``precise`` cannot be relied on (WGSL has none; naga,
+wgpu's SPIR-V reader, drops SPIR-V's NoContraction, so Vulkan GLSL run
+through wgpu loses it), the dialect pins the rounding itself: ``exact`` names
+the function adding an opaque zero to a value's bits, and ``pins`` is the one
+decision of where it goes, which every such dialect (WGSL, Vulkan GLSL) reads.
 """
 from __future__ import annotations
 
@@ -14,10 +20,25 @@ _LOCALS = {"float": ("MATC_PRECISE float", "s"), "int": ("int", "i"), "bool": ("
            "vec4": ("MATC_PRECISE vec4", "f"), "vec3": ("MATC_PRECISE vec3", "t")}
 
 
+def pins(op: str, a, b) -> tuple[bool, bool, bool]:
+    """(pin ``a``, pin ``b``, pin the result) of float ``a op b`` (record.Expr)
+    where the driver may rewrite unmarked arithmetic (Mesa: a*b + c into a
+    fused multiply-add, a*b + a*c into a*(b + c), (x + 0.5) + 0.25 into x +
+    0.75, x - x into 0, x * 0 into 0).  The result of a product, and of an
+    operation on a literal, is pinned, so no rewrite spans two operations; so
+    are a zero operand and the second of two equal ones, so that none sees
+    x - x or x * 0 either."""
+    literal = a.value is not None or b.value is not None
+    return a.value == 0.0, b.value == 0.0 or a.text == b.text, op == "*" or literal
+
+
 class Glsl:
     """GLSL text for the recording namespace."""
     name = "GLSL"
     vec3_type = "vec3"
+    #: the function pinning a value's rounding (see pins), or "" where the
+    #: language's ``precise`` is all the driver needs to be told (OpenGL)
+    exact = ""
 
     def library(self) -> dict:
         from matc.backends.glsl.library import helpers
@@ -42,9 +63,16 @@ class Glsl:
     # -- expressions ---------------------------------------------------------
     def arithmetic(self, op: str, a, b) -> tuple[str, str]:
         """(the text of float ``a op b``, a helper it needs; ``a`` and ``b``
-        are record.Expr): GLSL's locals are ``precise``, which is all the driver
-        needs to be told."""
-        return f"{a.text} {op} {b.text}", ""
+        are record.Expr): OpenGL GLSL's locals are ``precise``, which is all the
+        driver needs to be told; elsewhere through ``exact`` where pins says."""
+        if not self.exact:
+            return f"{a.text} {op} {b.text}", ""
+        pin_a, pin_b, pin_result = pins(op, a, b)
+        left, right = (f"{self.exact}({e.text})" if pin else e.text for e, pin in ((a, pin_a), (b, pin_b)))
+        text = f"{left} {op} {right}"
+        if pin_result:
+            return f"{self.exact}({text})", "classify"
+        return text, "classify" if pin_a or pin_b else ""
 
     def float_literal(self, f: float) -> str:
         return float_literal(f)
@@ -68,13 +96,19 @@ class Glsl:
         return "float"
 
     def sqrt(self) -> tuple[str, str]:
-        return "sqrt", ""
+        """Pinned where the text pins (``exact``): a driver seeing 1 / sqrt(x)
+        takes its approximate inverse square root."""
+        return ("matc_sqrt", "classify") if self.exact else ("sqrt", "")
 
     def isnan(self) -> tuple[str, str]:
-        """(the function, the library helper defining it, or "" for a built-in)."""
-        return "isnan", ""
+        """(the function, the library helper defining it, or "" for a built-in):
+        where the text pins, the bits are looked at (x != x may be folded to
+        false under fast-math)."""
+        return ("matc_isnan", "classify") if self.exact else ("isnan", "")
 
     def isfinite(self, x: str) -> tuple[str, str]:
+        if self.exact:
+            return f"!(matc_isnan({x}) || matc_isinf({x}))", "classify"
         return f"!(isnan({x}) || isinf({x}))", ""
 
     def uniform(self, name: str) -> str:
@@ -89,3 +123,19 @@ class Glsl:
 
 
 GLSL = Glsl()
+
+
+class VulkanGlsl(Glsl):
+    """GLSL for Vulkan (--target glsl-vulkan, hence spirv, hlsl, msl): naga,
+    wgpu's SPIR-V reader, drops NoContraction, so ``precise`` alone is not
+    kept, and the text pins what WGSL's does (classify.glsl: matc_exact adds
+    ``matc_exact_zero``, a read-only storage buffer's, to a value's bits)."""
+    name = "GLSL (Vulkan)"
+    exact = "matc_exact"
+
+    def library(self) -> dict:
+        from matc.backends.glsl.library import vulkan_helpers
+        return vulkan_helpers()
+
+
+VULKAN = VulkanGlsl()

@@ -12,9 +12,9 @@ import json
 from typing import NamedTuple, Optional
 
 from matc.backends.glsl import vulkan
+from matc.backends.glsl.dialect import GLSL, VULKAN
 from matc.backends.glsl.emit import side_functions, sides
 from matc.backends.glsl.function_form import layer_expr, wrapper, wrapper_name
-from matc.backends.glsl.library import helpers, noise_tables
 from matc.backends.glsl.literals import const_value
 from matc.backends.glsl.names import comment_text, function_name, layer_field
 from matc.backends.glsl.scene import Needs, usage_error
@@ -126,7 +126,10 @@ def emit_glsl(program: Program, *, version: str = "450", form: str = "functions"
         raise usage_error(f"compute shaders need GLSL {COMPUTE_MIN_VERSION} or later; use "
                      f"--glsl-version 450, or --glsl-form fragment with {version}")
     program, context, keep = prepare(program, form, material, output, side, alternative, context, source_name)
-    functions, needs = side_functions(program, context, keep)
+    lang = VULKAN if dialect == "vulkan" else GLSL
+    functions, needs = side_functions(program, context, keep, lang)
+    if lang.exact:
+        needs.helper("classify")        # matc_exact: the compute form's plane and the helpers use it
     return _assemble(version, form, functions, needs, (output, side, dialect), source_name, context)
 
 
@@ -242,6 +245,11 @@ void main()
     return src, info
 
 
+def _pinned(text: str, vk: bool) -> str:
+    """``text`` (an operation on a literal) as the Vulkan dialect pins it (dialect.pins)."""
+    return f"{VULKAN.exact}({text})" if vk else f"({text})"
+
+
 def _compute_main(members, functions, needs, context, side, vk: bool):
     """Compute shader baking one side into an image over the bake plane of
     evaluate.plane_points (pixel (x, y) of W x H: u = (x + 0.5)/W, v = 1 - (y +
@@ -265,8 +273,8 @@ def _compute_main(members, functions, needs, context, side, vk: bool):
 // The bake plane of evaluate.plane_points; row 0 of the image is the top (v near 1).
 MatcSurface matc_bake_surface(ivec2 p, ivec2 size)
 {{
-    MATC_PRECISE float u = (float(p.x) + 0.5) / float(size.x);
-    MATC_PRECISE float v = (float(size.y - p.y) - 0.5) / float(size.y);
+    MATC_PRECISE float u = {_pinned("float(p.x) + 0.5", vk)} / float(size.x);
+    MATC_PRECISE float v = {_pinned("float(size.y - p.y) - 0.5", vk)} / float(size.y);
     MatcSurface s;
     s.position = vec3(u, v, 0.0);
     s.normal = matc_bake_normal;
@@ -342,9 +350,9 @@ def _assemble(version, form, functions, needs, request, source_name, context) ->
     uniforms, vk_info = _uniforms(needs, dialect)
     if uniforms:
         parts.append(uniforms)
-    for name, helper in helpers().items():     # fixed order: deterministic output
+    for name, helper in needs.library().items():     # fixed order: deterministic output
         if name in needs.helpers:
-            parts.append(noise_tables(private=True) if vk and name == "noise_tables" else helper.code)
+            parts.append(helper.code)
     for sf, code in functions:
         parts.append(code)
     interface = _interface(version, form, members, needs, functions, context)
@@ -375,7 +383,8 @@ def _assemble(version, form, functions, needs, request, source_name, context) ->
 _NAME = {"type": "string", "pattern": "^[A-Za-z_][A-Za-z0-9_]*$"}
 _COUNT = {"type": "integer", "minimum": 0}
 #: the Vulkan dialect's resources (module vulkan), closed: a key added there and not here fails the tests
-_VULKAN = {"type": "object", "required": ["scene_block", "samplers"], "additionalProperties": False, "properties": {
+_VULKAN = {"type": "object", "required": ["scene_block", "samplers", "exact_zero"], "additionalProperties": False,
+           "properties": {
     "scene_block": {"anyOf": [{"type": "null"}, {
         "type": "object", "required": ["name", "set", "binding", "layout", "size", "members"],
         "additionalProperties": False, "properties": {
@@ -394,6 +403,15 @@ _VULKAN = {"type": "object", "required": ["scene_block", "samplers"], "additiona
         "properties": {"name": _NAME, "set": {"const": vulkan.SCENE_SET},
                        "binding": {"type": "integer", "minimum": vulkan.SCENE_BINDING + 1},
                        "type": {"const": "texture2D"}}}},
+    # matc_exact's zero (vulkan.exact_zero): the engine binds a buffer holding 0 there
+    "exact_zero": {
+        "type": "object", "additionalProperties": False,
+        "required": ["name", "set", "binding", "layout", "access", "size", "member", "type", "offset", "value"],
+        "properties": {"name": {"const": vulkan.EXACT_BLOCK}, "set": {"const": vulkan.SCENE_SET},
+                       "binding": {"type": "integer", "minimum": vulkan.SCENE_BINDING + 1},
+                       "layout": {"const": "std430"}, "access": {"const": "readonly"}, "size": {"const": 4},
+                       "member": {"const": vulkan.EXACT_ZERO}, "type": {"const": "uint"}, "offset": {"const": 0},
+                       "value": {"const": 0}}},
 }}
 INTERFACE_SCHEMA = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",

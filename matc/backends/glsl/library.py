@@ -10,6 +10,7 @@ hold the environment's atan2 and asin kernels and the lattice walks of noise.
 from __future__ import annotations
 
 import functools
+import re
 
 from importlib import resources
 from typing import NamedTuple
@@ -75,6 +76,33 @@ def parse_helper(text: str) -> Helper:
 
 
 _HELPERS: dict[str, Helper] = {}
+_VULKAN_HELPERS: dict[str, Helper] = {}
+#: the Vulkan dialect's helpers (dialect.VulkanGlsl): classify first, then ORDER
+VULKAN_ORDER = ("classify", *ORDER)
+#: the helpers whose arithmetic the Vulkan dialect pins: their own files in lib/vulkan/
+VULKAN_OWN = ("classify", "divide", "trig", "noise", "perlin", "point")
+_CLASS_TESTS = re.compile(r"\bis(nan|inf)\(")
+
+
+def _vulkan_helper(name: str) -> Helper:
+    """A helper as the Vulkan dialect emits it: its own file where it pins
+    arithmetic, else the OpenGL one testing classes by their bits
+    (classify's matc_isnan and matc_isinf, overloaded as isnan and isinf are)."""
+    if name == "noise_tables":
+        return Helper(noise_tables(private=True))
+    if name in VULKAN_OWN:
+        return parse_helper(library_file(f"vulkan/{name}"))
+    helper = parse_helper(library_file(name))
+    code = _CLASS_TESTS.sub(r"matc_is\1(", helper.code)
+    return Helper(code, ("classify", *helper.needs) if code != helper.code else helper.needs)
+
+
+def vulkan_helpers() -> dict[str, Helper]:
+    """Every helper of the Vulkan dialect by name, in emission order."""
+    if not _VULKAN_HELPERS:
+        for name in VULKAN_ORDER:
+            _VULKAN_HELPERS[name] = _vulkan_helper(name)
+    return _VULKAN_HELPERS
 
 
 def helpers() -> dict[str, Helper]:

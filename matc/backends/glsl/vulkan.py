@@ -8,12 +8,19 @@ matc only fetches texels, and naga, wgpu's SPIR-V reader, takes no combined
 image sampler); what a complete form writes (the compute form's
 image, the points form's buffers) is set 1, and its few per-dispatch values
 are push constants.  The block has no instance name, so the functions read
-``matc_light_count`` and the rest exactly as in the OpenGL dialect."""
+``matc_light_count`` and the rest exactly as in the OpenGL dialect.
+
+Last in set 0, always there: ``matc_exact_zero``, the zero the dialect's
+``matc_exact`` adds to values' bits (dialect.VulkanGlsl: naga, wgpu's SPIR-V
+reader, drops NoContraction), alone in a read-only storage buffer, not in the
+scene block: lavapipe inlines a uniform block's values into the shader it
+compiles, and would then see through the pin, as it did WGSL's."""
 from __future__ import annotations
 
 SCENE_BLOCK = "MatcScene"
 SCENE_SET, SCENE_BINDING = 0, 0
 OUTPUT_SET = 1
+EXACT_BLOCK, EXACT_ZERO = "MatcExact", "matc_exact_zero"
 
 #: std140 (base alignment, size) of each non-opaque uniform type
 _STD140 = {"int": (4, 4), "uint": (4, 4), "vec3": (16, 12), "vec4": (16, 16)}
@@ -45,8 +52,9 @@ def std140_layout(members) -> tuple[list[dict], int]:
 def scene_declarations(uniforms: dict) -> tuple[str, dict]:
     """(GLSL, interface entry) of the scene's uniforms (scene.declare_uniform's
     entries): the non-opaque ones as the std140 block, then one binding per
-    image (the interface's "samplers", each a texture2D).  An empty scene
-    declares nothing (the block would be empty)."""
+    image (the interface's "samplers", each a texture2D), then matc_exact's
+    zero (its "exact_zero").  An empty scene declares no block (it would be
+    empty)."""
     plain = [u for u in uniforms.values() if u["type"] != "sampler2D"]
     samplers = [u for u in uniforms.values() if u["type"] == "sampler2D"]
     text, info = "", {"scene_block": None, "samplers": []}
@@ -66,7 +74,18 @@ def scene_declarations(uniforms: dict) -> tuple[str, dict]:
     for k, u in enumerate(samplers, start=SCENE_BINDING + 1):
         text += f"layout(set = {SCENE_SET}, binding = {k}) uniform texture2D {u['name']};\n"
         info["samplers"].append({"name": u["name"], "set": SCENE_SET, "binding": k, "type": "texture2D"})
-    return text, info
+    exact, info["exact_zero"] = exact_zero(SCENE_BINDING + 1 + len(samplers))
+    return text + exact, info
+
+
+def exact_zero(binding: int) -> tuple[str, dict]:
+    """(GLSL, interface entry) of the buffer holding matc_exact's zero."""
+    text = (f"// Always 0 (the engine sets it): matc_exact adds it to values' bits, so that no compiler\n"
+            f"// rewrites across them; a storage buffer, whose values no driver inlines.\n"
+            f"layout(std430, set = {SCENE_SET}, binding = {binding}) readonly buffer {EXACT_BLOCK}\n"
+            f"{{\n    uint {EXACT_ZERO};\n}};\n")
+    return text, {"name": EXACT_BLOCK, "set": SCENE_SET, "binding": binding, "layout": "std430",
+                  "access": "readonly", "size": 4, "member": EXACT_ZERO, "type": "uint", "offset": 0, "value": 0}
 
 
 def push_constants(block: str, members) -> tuple[str, dict]:

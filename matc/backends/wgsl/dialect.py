@@ -34,8 +34,15 @@ def scene_member(name: str) -> str:
 
 
 class Wgsl(Glsl):
+    """WGSL has no ``precise``: the text pins the rounding where
+    dialect.pins says, through ``matc_exact``, which adds to a value's bits a
+    zero read from a storage buffer, which no compiler can see through
+    (lavapipe inlines uniform buffers' values into its shaders, and then
+    would); sqrt and the classes of a float go through the library's bit
+    tests (classify.wgsl)."""
     name = "WGSL"
     vec3_type = "vec3<f32>"
+    exact = "matc_exact"
 
     def library(self) -> dict:
         from matc.backends.wgsl.library import helpers
@@ -52,25 +59,6 @@ class Wgsl(Glsl):
 
     def count_loop(self, i: str, bound: str) -> str:
         return f"for (var {i}: i32 = 0; {bound}; {i}++) {{"
-
-    def arithmetic(self, op: str, a, b) -> tuple[str, str]:
-        """WGSL has no ``precise``, and Vulkan drivers apply their inexact
-        rewrites to what it leaves unmarked (Mesa: a*b + a*c into a*(b + c),
-        (x + 0.5) + 0.25 into x + 0.75, x - x into 0, x * 0 into 0).  The
-        result of a product, and of an operation on a literal, goes through
-        ``matc_exact``, which adds to its bits a zero read from a storage
-        buffer, which no compiler can see through (lavapipe inlines uniform
-        buffers' values into its shaders, and then would), so no rewrite spans two operations; so do a zero
-        operand and the second of two equal ones, so that none sees x - x or
-        x * 0 either."""
-        literal = a.value is not None or b.value is not None
-        left, right = (f"matc_exact({e.text})" if e.value == 0.0 else e.text for e in (a, b))
-        if a.text == b.text:
-            right = f"matc_exact({b.text})"
-        text = f"{left} {op} {right}"
-        if op == "*" or literal:
-            return f"matc_exact({text})", "classify"
-        return text, "classify" if right != b.text else ""
 
     def float_literal(self, f: float) -> str:
         return wgsl_literal(f)
@@ -95,16 +83,6 @@ class Wgsl(Glsl):
 
     def to_float(self) -> str:
         return "f32"
-
-    def sqrt(self) -> tuple[str, str]:
-        """Through matc_exact: a driver seeing 1 / sqrt(x) takes its approximate inverse square root."""
-        return "matc_sqrt", "classify"
-
-    def isnan(self) -> tuple[str, str]:
-        return "matc_isnan", "classify"
-
-    def isfinite(self, x: str) -> tuple[str, str]:
-        return f"!(matc_isnan({x}) || matc_isinf({x}))", "classify"
 
     def uniform(self, name: str) -> str:
         return f"{SCENE}.{scene_member(name)}"
