@@ -11,7 +11,7 @@ import pytest
 
 from glsl_support import assert_glslang_ok
 from matc.backends.glsl import emit_glsl
-from matc.backends.glsl.library import ORDER, helpers
+from matc.backends.glsl.library import ORDER, VULKAN_ORDER, VULKAN_OWN, helpers, vulkan_helpers
 from matc.backends.glsl.record import Recorder
 from matc.backends.glsl.scene import Needs
 from matc.compiler import compile_paths
@@ -50,6 +50,31 @@ def test_library_file_compiles_alone(name):
     src = ("#version 450 core\n#define MATC_PRECISE precise\n" + _uniform_declarations() + "\n" + code
            + "out vec4 harness_color;\nvoid main()\n{\n    harness_color = vec4(0.0);\n}\n")
     assert_glslang_ok(src, "frag")
+
+
+def test_every_vulkan_file_is_a_helper_emitted_after_what_it_needs():
+    assert {p.stem for p in (LIB / "vulkan").glob("*.glsl")} == set(VULKAN_OWN)
+    for name, helper in vulkan_helpers().items():
+        for need in helper.needs:
+            assert VULKAN_ORDER.index(need) < VULKAN_ORDER.index(name), (name, need)
+        # the Vulkan dialect tests classes on the bits (x != x may be folded under fast-math)
+        assert "isnan(" not in helper.code.replace("matc_isnan(", ""), name
+
+
+@pytest.mark.parametrize("name", [n for n in VULKAN_ORDER if n != "noise_tables"])
+def test_vulkan_library_file_compiles_alone_for_vulkan(name):
+    """One Vulkan helper after only those it needs, with the scene block and
+    matc_exact's zero, in a fragment shader glslang -V takes."""
+    from matc.backends.glsl.dialect import VULKAN
+    from shader_support import assert_vulkan_glsl_ok
+    need = Needs(VULKAN.library)
+    need.helper(name)
+    code = "".join(vulkan_helpers()[n].code for n in VULKAN_ORDER if n in need.helpers)
+    scene = emit_glsl(compile_paths([str(EVERY)]).program, form="points", dialect="vulkan").source
+    decls = scene[scene.index("// The scene's values"):scene.index("// The Vulkan dialect's pins")]
+    src = ("#version 450 core\n#define MATC_PRECISE precise\n" + decls + "\n" + code
+           + "layout(location = 0) out vec4 harness_color;\nvoid main()\n{\n    harness_color = vec4(0.0);\n}\n")
+    assert_vulkan_glsl_ok(src, "frag")
 
 
 def _recorder():

@@ -151,6 +151,34 @@ def test_vulkan_interfaces_follow_the_schema():
         bad = json.loads(json.dumps(itf))
         bad["vulkan"]["samplers"][0].update(broken)
         assert not v.is_valid(bad), broken
+    # matc_exact's zero is always there, after the images, and holds 0
+    assert itf["vulkan"]["exact_zero"]["binding"] == 3
+    for broken in ({"value": 1}, {"set": 1}, {"binding": 0}):
+        bad = json.loads(json.dumps(itf))
+        bad["vulkan"]["exact_zero"].update(broken)
+        assert not v.is_valid(bad), broken
+    bad = json.loads(json.dumps(itf))
+    del bad["vulkan"]["exact_zero"]
+    assert not v.is_valid(bad)
+
+
+def test_vulkan_pins_what_the_wgsl_pins_and_opengl_keeps_its_text():
+    """The Vulkan dialect reads the WGSL one's decision (dialect.pins): every
+    product through matc_exact, class tests on the bits; OpenGL's GLSL has
+    neither (its precise reaches its driver)."""
+    program = _program(ROOT / "matc" / "data" / "stdlib_materials" / "glass.mat")
+    vk = emit_glsl(program, dialect="vulkan").source
+    body = vk[vk.index("vec3 matc_glass_"):]
+    assert "matc_exact(" in body and "readonly buffer MatcExact" in vk
+    assert not re.search(r"= [a-z0-9_.\[\]]+ \* [a-z0-9_.\[\]]+;", body), "a bare product"
+    assert not re.search(r"\bis(nan|inf)\(", vk), "a built-in class test"
+    gl = emit_glsl(program).source
+    assert "matc_exact" not in gl and re.search(r"= [a-z0-9_.]+ \* [a-z0-9_.]+;", gl)
+    # the translations name the zero's buffer, not by an id
+    need("glslangValidator", "spirv-val", "spirv-cross")
+    hlsl = emit_shader(program, "hlsl").output.decode()
+    assert "ByteAddressBuffer MatcExact;" in hlsl and "MatcExact.Load(0)" in hlsl
+    assert "const device MatcExact& matc_exact_buffer" in emit_shader(program, "msl").output.decode()
 
 
 @pytest.mark.slow
@@ -323,9 +351,8 @@ def test_cli_hlsl_and_interface(tmp_path):
 
 # --------------------------------------------------------------------------- SPIR-V on a real driver
 
-#: stdlib materials whose SPIR-V has the evaluator's bits on lavapipe (every
-#: one is within the documented agreement: naga, wgpu's SPIR-V reader, drops
-#: NoContraction, so elsewhere the driver may fuse; see the test after this one)
+#: stdlib materials whose SPIR-V has the evaluator's bits wherever it is
+#: finite (every one has them wherever GL has: see the test after this one)
 WGPU_STDLIB = ("fog", "plain_gray", "rim", "toon")
 
 
@@ -342,7 +369,8 @@ def test_spirv_on_wgpu_agrees_with_the_float32_evaluator_bit_for_bit(name):
     float32 evaluator's bits wherever that is finite, at the bake plane and
     at extreme points; where it is NaN or infinite, anything, as for GL: the
     driver folds x * 0.0 to 0.0 for a compile-time 0 (matc-glsl(7)).  naga
-    drops NoContraction ("Unknown decoration"), which lavapipe did not need."""
+    drops NoContraction ("Unknown decoration"): the Vulkan dialect's matc_exact
+    pins the rounding instead."""
     import numpy as np
     from shader_support import run_points_spirv, wgpu_device
     from test_glsl_gl import _extreme_points

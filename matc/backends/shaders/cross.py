@@ -5,13 +5,15 @@ translation is a tool's, checked by glslang's HLSL front end.
 For the ``function`` form the translation of the harness (spirv.harness) is
 cut back to what a person pastes: the top-level declarations that mention the
 harness or SPIRV-Cross's entry-point scaffolding are dropped, the scene block's
-members get their GLSL names back (SPIRV-Cross prefixes them with an id), the
+members get their GLSL names back (SPIRV-Cross prefixes them with an id) and
+matc_exact's zero buffer a name (HLSL ``MatcExact``, MSL ``matc_exact_buffer``), the
 registers are left to the engine, and HLSL gains the ``<name>_float`` form
 Unity's Custom Function node calls."""
 from __future__ import annotations
 
 import re
 
+from matc.backends.glsl.vulkan import EXACT_BLOCK
 from matc.backends.shaders.spirv import HARNESS
 from matc.backends.shaders.tools import run
 
@@ -72,12 +74,17 @@ def _rename_scene_hlsl(text: str) -> str:
     # cbuffer members are globals, so the GLSL names are free
     for prefixed, plain in set(re.findall(r"\b(_\d+_(matc_\w+))\b", text)):
         text = re.sub(rf"\b{prefixed}\b", plain, text)
+    # matc_exact's zero (glsl.vulkan.exact_zero): its buffer under its block's name, not an id
+    for ident in set(re.findall(r"\bByteAddressBuffer (_\d+)\b", text)):
+        text = re.sub(rf"\b{ident}\b", EXACT_BLOCK, text)
     return re.sub(r"\s*:\s*register\([^)]*\)", "", text)
 
 
 def _rename_scene_msl(text: str) -> str:
     for ident in set(re.findall(r"constant MatcScene& (\w+)", text)):
         text = re.sub(rf"\b{ident}\b", "matc_scene", text)
+    for ident in set(re.findall(rf"device {EXACT_BLOCK}& (\w+)", text)):
+        text = re.sub(rf"\b{ident}\b", "matc_exact_buffer", text)
     return re.sub(r"\s*\[\[(buffer|texture|sampler)\(\d+\)\]\]", "", text)
 
 
