@@ -228,8 +228,9 @@ def hlsl_points_spirv(text: str) -> tuple[bytes, dict]:
     import json
     need("glslangValidator", "spirv-val", "spirv-cross")
     with tempfile.TemporaryDirectory() as d:
-        (Path(d) / "s.hlsl").write_text(text)
         # HLSL's registers are per kind (t, u, b): shifted apart, as Vulkan has one binding space
+        # (glslang shifts a u register's ByteAddressBuffer as an SSBO, with the t ones: moved here)
+        (Path(d) / "s.hlsl").write_text(re.sub(r"register\(u(\d+)\)", lambda m: f"register(u{int(m[1]) + 8})", text))
         r = subprocess.run(["glslangValidator", "-D", "-V", "-S", "comp", "-e", "main", "--shift-UBO-binding", "4",
                             "--auto-map-bindings", "-o", "s.spv", "s.hlsl"], cwd=d, capture_output=True, text=True)
         assert r.returncode == 0, (r.stdout + r.stderr)[-3000:]

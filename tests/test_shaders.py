@@ -174,6 +174,13 @@ def test_vulkan_pins_what_the_wgsl_pins_and_opengl_keeps_its_text():
     assert not re.search(r"\bis(nan|inf)\(", vk), "a built-in class test"
     gl = emit_glsl(program).source
     assert "matc_exact" not in gl and re.search(r"= [a-z0-9_.]+ \* [a-z0-9_.]+;", gl)
+    # NaN and the infinities made at run time (naga refuses a NaN constant, which glslang's HLSL
+    # front end folds an inlined asfloat(0x7fc00000u) into); -0.0 and subnormals are still their bits
+    from matc.backends.glsl.dialect import VULKAN
+    assert [VULKAN.float_literal(f) for f in (float("nan"), float("-inf"), -0.0, 1e-45, 0.5)] == [
+        "matc_f32(0x7fc00000u)", "matc_f32(0xff800000u)", "uintBitsToFloat(0x80000000u)",
+        "uintBitsToFloat(0x00000001u)", "0.5"]
+    assert not re.search(r"uintBitsToFloat\(0x[7f]f[8c]00000u\)", vk)
     # the translations name the zero's buffer, not by an id
     need("glslangValidator", "spirv-val", "spirv-cross")
     hlsl = emit_shader(program, "hlsl").output.decode()
@@ -455,14 +462,13 @@ def test_spirv_on_wgpu_agrees_with_the_evaluator_for_every_stdlib_material(path,
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="glslang's HLSL front end folds SPIRV-Cross's asfloat(0x7fc00000u) "
-                   "into a NaN constant, which naga (wgpu's SPIR-V reader) refuses: 'Float literal is NaN'")
 @pytest.mark.parametrize("name", WGPU_STDLIB[2:])
 def test_hlsl_compiled_back_runs_on_wgpu_with_the_same_bits(name):
     """The HLSL points form, compiled back to SPIR-V by glslang's HLSL front
     end, run through wgpu: the same values as matc's own SPIR-V, bit for bit.
-    Not yet: see the mark; the HLSL is still compiled back and validated
-    (test_every_target_*)."""
+    NaN and the infinities are made at run time (matc_f32): glslang's HLSL
+    front end folded SPIRV-Cross's asfloat(0x7fc00000u) into a NaN constant,
+    which naga (wgpu's SPIR-V reader) refuses ('Float literal is NaN')."""
     import numpy as np
     from shader_support import hlsl_points_spirv, points_resources, run_compute, wgpu_device
     from test_glsl_gl import _extreme_points
@@ -478,9 +484,14 @@ def test_hlsl_compiled_back_runs_on_wgpu_with_the_same_bits(name):
     pts, n = _extreme_points(100)
     records = _records(m, pts, BakeContext(), layout, n)
     resources, pushed = points_resources(ours.interface, records)
-    # SPIRV-Cross names the buffers by id; the scene block keeps its name, the count its block's
-    buffers = sorted(k for k in where if k not in ("MatcScene", "MatcCount"))
-    hlsl_res = {where[b]: resources[(1, k)] for k, b in enumerate(buffers)}
+    # SPIRV-Cross names the buffers by id, and registers them by binding: the
+    # points t0 (set 1 binding 0), the values u1, matc_exact's zero t<its binding>;
+    # the scene block keeps its name, the count its block's
+    exact = ours.interface["vulkan"]["exact_zero"]
+    registers = {f"{kind}{k}": name for name, kind, k in
+                 re.findall(r"ByteAddressBuffer (\w+) : register\(([tu])(\d+)\)", hlsl)}
+    hlsl_res = {where[registers["t0"]]: resources[(1, 0)], where[registers["u1"]]: resources[(1, 1)],
+                where[registers[f"t{exact['binding']}"]]: resources[(exact["set"], exact["binding"])]}
     if "MatcScene" in where:
         hlsl_res[where["MatcScene"]] = resources[(0, 0)]
     hlsl_res[where["MatcCount"]] = ("uniform", pushed)

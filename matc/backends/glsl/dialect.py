@@ -13,7 +13,7 @@ decision of where it goes, which every such dialect (WGSL, Vulkan GLSL) reads.
 """
 from __future__ import annotations
 
-from matc.backends.glsl.literals import float_literal, vec3_literal
+from matc.backends.glsl.literals import float32_bits, float_literal, vec3_literal
 
 #: per kind of value: the GLSL declaration of its locals, and their names' prefix
 _LOCALS = {"float": ("MATC_PRECISE float", "s"), "int": ("int", "i"), "bool": ("bool", "b"),
@@ -125,6 +125,18 @@ class Glsl:
 GLSL = Glsl()
 
 
+def vulkan_literal(f: float) -> str:
+    """float32 ``f`` as the Vulkan dialect writes it: the GLSL literal, but NaN
+    and the infinities through ``matc_f32`` (classify.glsl), WGSL's decision:
+    no constant may hold them.  naga refuses a NaN constant, and glslang's
+    HLSL front end folds SPIRV-Cross's asfloat(0x7fc00000u) into one."""
+    text = float_literal(f)
+    bits = float32_bits(f)
+    if text.startswith("uintBitsToFloat") and (bits >> 23) & 0xFF == 0xFF:
+        return f"matc_f32(0x{bits:08x}u)"
+    return text
+
+
 class VulkanGlsl(Glsl):
     """GLSL for Vulkan (--target glsl-vulkan, hence spirv, hlsl, msl): naga,
     wgpu's SPIR-V reader, drops NoContraction, so ``precise`` alone is not
@@ -132,6 +144,13 @@ class VulkanGlsl(Glsl):
     ``matc_exact_zero``, a read-only storage buffer's, to a value's bits)."""
     name = "GLSL (Vulkan)"
     exact = "matc_exact"
+
+    def float_literal(self, f: float) -> str:
+        return vulkan_literal(f)
+
+    def vec3_literal(self, values) -> str:
+        parts = [vulkan_literal(c) for c in values]
+        return f"vec3({parts[0]})" if parts[0] == parts[1] == parts[2] else f"vec3({', '.join(parts)})"
 
     def library(self) -> dict:
         from matc.backends.glsl.library import vulkan_helpers

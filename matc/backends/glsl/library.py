@@ -82,18 +82,21 @@ VULKAN_ORDER = ("classify", *ORDER)
 #: the helpers whose arithmetic the Vulkan dialect pins: their own files in lib/vulkan/
 VULKAN_OWN = ("classify", "divide", "trig", "noise", "perlin", "point")
 _CLASS_TESTS = re.compile(r"\bis(nan|inf)\(")
+#: NaN and the infinities as constants, which the Vulkan dialect makes at run time (matc_f32)
+_NON_FINITE = re.compile(r"\buintBitsToFloat\((0x[7f]f[8c]00000u)\)")
 
 
 def _vulkan_helper(name: str) -> Helper:
     """A helper as the Vulkan dialect emits it: its own file where it pins
     arithmetic, else the OpenGL one testing classes by their bits
-    (classify's matc_isnan and matc_isinf, overloaded as isnan and isinf are)."""
+    (classify's matc_isnan and matc_isinf, overloaded as isnan and isinf are)
+    and making NaN and the infinities by matc_f32."""
     if name == "noise_tables":
         return Helper(noise_tables(private=True))
     if name in VULKAN_OWN:
         return parse_helper(library_file(f"vulkan/{name}"))
     helper = parse_helper(library_file(name))
-    code = _CLASS_TESTS.sub(r"matc_is\1(", helper.code)
+    code = _NON_FINITE.sub(r"matc_f32(\1)", _CLASS_TESTS.sub(r"matc_is\1(", helper.code))
     return Helper(code, ("classify", *helper.needs) if code != helper.code else helper.needs)
 
 

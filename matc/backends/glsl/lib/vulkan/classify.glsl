@@ -2,7 +2,15 @@
 // reader, drops NoContraction, so 'precise' does not reach the driver, which
 // then rewrites as WGSL lets it (see the WGSL library's classify.wgsl, whose
 // decisions these are).  The class of a float32 is read from its bits (x != x
-// may be folded to false under fast-math).
+// may be folded to false under fast-math).  matc_f32 makes a float32 of bits
+// at run time, plus matc_exact_zero: NaN and the infinities may not be
+// constants (naga, wgpu's SPIR-V reader, refuses a NaN one), and glslang's
+// HLSL front end inlines a function and folds asfloat(0x7fc00000u) into one.
+float matc_f32(uint bits)
+{
+    return uintBitsToFloat(bits + matc_exact_zero);
+}
+
 bool matc_isnan(float x)
 {
     return (floatBitsToUint(x) & 0x7fffffffu) > 0x7f800000u;

@@ -6,7 +6,7 @@ float matc_divide(float a, float b)
 {
     uint sign = (floatBitsToUint(a) ^ floatBitsToUint(b)) & 0x80000000u;
     if (matc_isnan(a) || matc_isnan(b) || (a == 0.0 && b == 0.0) || (matc_isinf(a) && matc_isinf(b)))
-        return uintBitsToFloat(0x7fc00000u);
+        return matc_f32(0x7fc00000u);
     if (b == 0.0 || matc_isinf(a))
         return uintBitsToFloat(sign | 0x7f800000u);
     if (a == 0.0 || matc_isinf(b))

@@ -1,4 +1,4 @@
-// needs: noise
+// needs: noise classify
 // Cell noise in [0, 1], as noise.point (lib/point.glsl), each product through
 // matc_exact (point.wgsl's pins).
 float matc_point(vec3 p, ivec3 period)
@@ -6,7 +6,7 @@ float matc_point(vec3 p, ivec3 period)
     vec3 fl = floor(p);
     ivec3 c = ivec3(fl);
     MATC_PRECISE vec3 f = p - fl;
-    float best = uintBitsToFloat(0x7f800000u);
+    float best = matc_f32(0x7f800000u);
     float value = 0.0;
     for (int dk = -1; dk <= 1; dk++)
         for (int dj = -1; dj <= 1; dj++)
