@@ -151,6 +151,41 @@ def test_vulkan_interfaces_follow_the_schema():
         bad = json.loads(json.dumps(itf))
         bad["vulkan"]["samplers"][0].update(broken)
         assert not v.is_valid(bad), broken
+    # matc_exact's zero is always there, after the images, and holds 0
+    assert itf["vulkan"]["exact_zero"]["binding"] == 3
+    for broken in ({"value": 1}, {"set": 1}, {"binding": 0}):
+        bad = json.loads(json.dumps(itf))
+        bad["vulkan"]["exact_zero"].update(broken)
+        assert not v.is_valid(bad), broken
+    bad = json.loads(json.dumps(itf))
+    del bad["vulkan"]["exact_zero"]
+    assert not v.is_valid(bad)
+
+
+def test_vulkan_pins_what_the_wgsl_pins_and_opengl_keeps_its_text():
+    """The Vulkan dialect reads the WGSL one's decision (dialect.pins): every
+    product through matc_exact, class tests on the bits; OpenGL's GLSL has
+    neither (its precise reaches its driver)."""
+    program = _program(ROOT / "matc" / "data" / "stdlib_materials" / "glass.mat")
+    vk = emit_glsl(program, dialect="vulkan").source
+    body = vk[vk.index("vec3 matc_glass_"):]
+    assert "matc_exact(" in body and "readonly buffer MatcExact" in vk
+    assert not re.search(r"= [a-z0-9_.\[\]]+ \* [a-z0-9_.\[\]]+;", body), "a bare product"
+    assert not re.search(r"\bis(nan|inf)\(", vk), "a built-in class test"
+    gl = emit_glsl(program).source
+    assert "matc_exact" not in gl and re.search(r"= [a-z0-9_.]+ \* [a-z0-9_.]+;", gl)
+    # NaN and the infinities made at run time (naga refuses a NaN constant, which glslang's HLSL
+    # front end folds an inlined asfloat(0x7fc00000u) into); -0.0 and subnormals are still their bits
+    from matc.backends.glsl.dialect import VULKAN
+    assert [VULKAN.float_literal(f) for f in (float("nan"), float("-inf"), -0.0, 1e-45, 0.5)] == [
+        "matc_f32(0x7fc00000u)", "matc_f32(0xff800000u)", "uintBitsToFloat(0x80000000u)",
+        "uintBitsToFloat(0x00000001u)", "0.5"]
+    assert not re.search(r"uintBitsToFloat\(0x[7f]f[8c]00000u\)", vk)
+    # the translations name the zero's buffer, not by an id
+    need("glslangValidator", "spirv-val", "spirv-cross")
+    hlsl = emit_shader(program, "hlsl").output.decode()
+    assert "ByteAddressBuffer MatcExact;" in hlsl and "MatcExact.Load(0)" in hlsl
+    assert "const device MatcExact& matc_exact_buffer" in emit_shader(program, "msl").output.decode()
 
 
 @pytest.mark.slow
@@ -323,9 +358,8 @@ def test_cli_hlsl_and_interface(tmp_path):
 
 # --------------------------------------------------------------------------- SPIR-V on a real driver
 
-#: stdlib materials whose SPIR-V has the evaluator's bits on lavapipe (every
-#: one is within the documented agreement: naga, wgpu's SPIR-V reader, drops
-#: NoContraction, so elsewhere the driver may fuse; see the test after this one)
+#: stdlib materials whose SPIR-V has the evaluator's bits wherever it is
+#: finite (every one has them wherever GL has: see the test after this one)
 WGPU_STDLIB = ("fog", "plain_gray", "rim", "toon")
 
 
@@ -342,7 +376,8 @@ def test_spirv_on_wgpu_agrees_with_the_float32_evaluator_bit_for_bit(name):
     float32 evaluator's bits wherever that is finite, at the bake plane and
     at extreme points; where it is NaN or infinite, anything, as for GL: the
     driver folds x * 0.0 to 0.0 for a compile-time 0 (matc-glsl(7)).  naga
-    drops NoContraction ("Unknown decoration"), which lavapipe did not need."""
+    drops NoContraction ("Unknown decoration"): the Vulkan dialect's matc_exact
+    pins the rounding instead."""
     import numpy as np
     from shader_support import run_points_spirv, wgpu_device
     from test_glsl_gl import _extreme_points
@@ -369,23 +404,39 @@ def images(tmp_path_factory):
     return make.__wrapped__(tmp_path_factory)
 
 
+def _agree_bits(got, m, label, side, pts, ctx, what):
+    """test_wgpu_engine.agree's comparison for the SPIR-V's values ``got``: the
+    documented agreement with the float32 evaluator, and its bits wherever the
+    GL engine has them, where GL runs (the WGSL engine's proof)."""
+    import numpy as np
+    from test_glsl_gl import assert_close
+    from test_wgpu_engine import _gl_or_none, bits
+    from matc.engines.evaluate import evaluate
+    ref = evaluate(m, label, side, points=pts, context=ctx, dtype=np.float32).reshape(got.shape)
+    assert_close(got, ref, what)
+    gl = _gl_or_none()
+    if gl is None:
+        return
+    gl_exact = bits(gl.evaluate_gl(m, label, side, points=pts, context=ctx).reshape(got.shape)) == bits(ref)
+    wrong = gl_exact & (bits(got) != bits(ref))
+    assert not wrong.any(), f"{what}: {int(wrong.sum())} values where GL has the evaluator's bits and SPIR-V not"
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
 def test_spirv_on_wgpu_agrees_with_the_evaluator_for_every_stdlib_material(path, images):
     """Every stdlib material's points-form SPIR-V through wgpu, its bitmaps
     bound as sampled images, at the bake plane and the extremes, with and
-    without a sky and lights: the documented agreement with the float32
-    evaluator (test_glsl_gl.assert_close), not its bits; with an image
+    without a sky and lights, bit for bit as the wgpu engine's WGSL is: the
+    evaluator's bits wherever GL has them (_agree_bits); with an image
     environment too, at the plane (the image bound, its irradiance in the
-    scene block).  naga, wgpu's SPIR-V
-    reader, drops NoContraction (GLSL's precise), so the driver may fuse a
-    multiply and an add: on lavapipe brushed_metal is 1 ulp off the evaluator
-    at 169 of 1200 values where the GL and wgpu engines have its bits (the
-    WGSL pins the rounding itself, matc_exact)."""
-    import numpy as np
+    scene block).  naga, wgpu's SPIR-V reader, drops NoContraction (GLSL's
+    precise), so the Vulkan dialect pins the rounding as the WGSL does
+    (matc_exact, its zero bound as 0): before it, brushed_metal was 1 ulp off
+    the evaluator at 169 of 1200 values on lavapipe."""
     from shader_support import run_points_spirv, wgpu_device
-    from test_glsl_gl import CONTEXTS, _context_for, _extreme_points, _sides, assert_close
-    from matc.engines.evaluate import evaluate, plane_points
+    from test_glsl_gl import CONTEXTS, _context_for, _extreme_points, _sides
+    from matc.engines.evaluate import plane_points
     from matc.engines.gl_compute import _records
     need("glslangValidator", "spirv-val")
     device = wgpu_device()
@@ -407,19 +458,17 @@ def test_spirv_on_wgpu_agrees_with_the_evaluator_for_every_stdlib_material(path,
         for what, (pts, n) in sets:
             records = _records(m, pts, ctx, layout, n)
             got = run_points_spirv(device, res.output, res.interface, records, ctx, m)
-            ref = evaluate(m, label, side, points=pts, context=ctx, dtype=np.float32).reshape(n, 3)
-            assert_close(got, ref, f"{path.stem} {ctxname} {what}")
+            _agree_bits(got, m, label, side, pts, ctx, f"{path.stem} {ctxname} {what}")
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="glslang's HLSL front end folds SPIRV-Cross's asfloat(0x7fc00000u) "
-                   "into a NaN constant, which naga (wgpu's SPIR-V reader) refuses: 'Float literal is NaN'")
 @pytest.mark.parametrize("name", WGPU_STDLIB[2:])
 def test_hlsl_compiled_back_runs_on_wgpu_with_the_same_bits(name):
     """The HLSL points form, compiled back to SPIR-V by glslang's HLSL front
     end, run through wgpu: the same values as matc's own SPIR-V, bit for bit.
-    Not yet: see the mark; the HLSL is still compiled back and validated
-    (test_every_target_*)."""
+    NaN and the infinities are made at run time (matc_f32): glslang's HLSL
+    front end folded SPIRV-Cross's asfloat(0x7fc00000u) into a NaN constant,
+    which naga (wgpu's SPIR-V reader) refuses ('Float literal is NaN')."""
     import numpy as np
     from shader_support import hlsl_points_spirv, points_resources, run_compute, wgpu_device
     from test_glsl_gl import _extreme_points
@@ -435,9 +484,14 @@ def test_hlsl_compiled_back_runs_on_wgpu_with_the_same_bits(name):
     pts, n = _extreme_points(100)
     records = _records(m, pts, BakeContext(), layout, n)
     resources, pushed = points_resources(ours.interface, records)
-    # SPIRV-Cross names the buffers by id; the scene block keeps its name, the count its block's
-    buffers = sorted(k for k in where if k not in ("MatcScene", "MatcCount"))
-    hlsl_res = {where[b]: resources[(1, k)] for k, b in enumerate(buffers)}
+    # SPIRV-Cross names the buffers by id, and registers them by binding: the
+    # points t0 (set 1 binding 0), the values u1, matc_exact's zero t<its binding>;
+    # the scene block keeps its name, the count its block's
+    exact = ours.interface["vulkan"]["exact_zero"]
+    registers = {f"{kind}{k}": name for name, kind, k in
+                 re.findall(r"ByteAddressBuffer (\w+) : register\(([tu])(\d+)\)", hlsl)}
+    hlsl_res = {where[registers["t0"]]: resources[(1, 0)], where[registers["u1"]]: resources[(1, 1)],
+                where[registers[f"t{exact['binding']}"]]: resources[(exact["set"], exact["binding"])]}
     if "MatcScene" in where:
         hlsl_res[where["MatcScene"]] = resources[(0, 0)]
     hlsl_res[where["MatcCount"]] = ("uniform", pushed)
