@@ -413,17 +413,14 @@ def _write(frames: Iterable, path: str, fmt, attributes: dict, *, count: int = 1
     the frames of a GIF) to ``path`` atomically, with ``attributes`` and the
     matc version as its only metadata.  ``frames`` may be made as they are
     written (a generator): one frame is held at a time, whatever the count."""
-    import OpenImageIO as oiio
     frames = iter(frames)
     first = next(frames)
     h, w = first.shape[:2]
     spec = _spec(w, h, fmt, attributes)
     with atomic_path(path) as tmp:      # E900 for what cannot be written, naming ``path``
-        out = oiio.ImageOutput.create(tmp)
-        if out is None or not out.open(tmp, [spec] * count if count > 1 else spec):
-            msg = (out.geterror() if out is not None else oiio.geterror()) or "unknown error"
-            raise write_error(path, msg.strip())
+        out = _created(tmp, path)
         try:
+            _open(out, tmp, [spec] * count if count > 1 else spec, path)
             ok = out.write_image(np.ascontiguousarray(first))
             del first
             for frame in frames:
@@ -435,6 +432,20 @@ def _write(frames: Iterable, path: str, fmt, attributes: dict, *, count: int = 1
         err = out.geterror()
         if not out.close() or not ok:
             raise write_error(path, (err or out.geterror() or "unknown error").strip())
+
+
+def _created(tmp: str, path: str):
+    """The OpenImageIO output for ``tmp`` (E900 naming ``path`` where there is none)."""
+    import OpenImageIO as oiio
+    out = oiio.ImageOutput.create(tmp)
+    if out is None:
+        raise write_error(path, (oiio.geterror() or "unknown error").strip())
+    return out
+
+
+def _open(out, tmp: str, spec, path: str) -> None:
+    if not out.open(tmp, spec):
+        raise write_error(path, (out.geterror() or "unknown error").strip())
 
 
 def _spec(width: int, height: int, fmt, attributes: dict):
@@ -676,14 +687,12 @@ def render_sheet(materials: list, path: str, settings: PreviewSettings = Preview
 def _write_rows(strips: Iterable, path: str, spec) -> None:
     """Write an image of ``spec`` from its ``strips`` of whole rows, top to
     bottom, as scanlines, atomically (E900 naming ``path``)."""
-    import OpenImageIO as oiio
     with atomic_path(path) as tmp:
-        out = oiio.ImageOutput.create(tmp)
-        if out is None or not out.open(tmp, spec):
-            msg = (out.geterror() if out is not None else oiio.geterror()) or "unknown error"
-            raise write_error(path, msg.strip())
+        out = _created(tmp, path)
         y, ok = 0, True
         try:
+            # opened inside: a signal the moment the file appears (just after open) still discards it
+            _open(out, tmp, spec, path)
             for strip in strips:        # made as they are written: a band's failure or a signal stops it here
                 ok = ok and out.write_scanlines(y, y + len(strip), 0, np.ascontiguousarray(strip))
                 y += len(strip)
