@@ -377,6 +377,8 @@ DEEP_COMMANDS = {"compile-json": ["compile", "P", "--target", "json"], "compile-
 def test_deep_nesting_is_handled_or_refused_with_a_diagnostic(case, command, tmp_path):
     if command == "fmt-check" and not case.startswith("mat-"):
         pytest.skip("fmt reads matc source only")
+    if command == "compile-glsl" and case in DEEP_DIAGNOSTIC:
+        pytest.skip("refused by the front end before any back end: compile-json's run, again")
     path = DEEP_INPUTS[case](tmp_path)
     size = (tmp_path / path).stat().st_size
     argv = [path if a == "P" else a for a in DEEP_COMMANDS[command]]
