@@ -298,6 +298,7 @@ def test_a_preview_encoded_band_by_band_is_byte_for_byte_the_one_kept_whole(comp
     assert (tmp_path / f"kept_{name}").read_bytes() == (tmp_path / f"streamed_{name}").read_bytes()
 
 
+@pytest.mark.slow      # three previews up to 2048² under tracemalloc: ~9 s
 def test_a_streamed_still_holds_a_band_not_the_picture(compiled, tmp_path):
     """Written band by band, a still's allocations do not grow with its size
     past a band (1024² and 2048², four and sixteen bands); keeping the pixels

@@ -122,6 +122,7 @@ def _schema_errors(interface) -> list[str]:
             for e in v.iter_errors(json.loads(json.dumps(interface)))]
 
 
+@pytest.mark.slow      # every stdlib material in every form through the schema: ~10 s
 def test_interfaces_follow_their_schema():
     """Every stdlib material's interface in every form (bitmaps' textures
     included) follows INTERFACE_SCHEMA, and the schema is not vacuous."""
