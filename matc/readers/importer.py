@@ -150,6 +150,7 @@ def _write_bitmaps(bitmaps, folder: str, stem: str, diags: list) -> dict:
     """Each bitmap as ``STEM.nID.exr`` (float, linear; channels R, G, B for
     color_r/g/b, other layers by their own names).  node id -> path."""
     import OpenImageIO as oiio
+    from matc.imageio.discard import discard_output
     from matc.system.atomic import atomic_path, write_error
     out = {}
     try:
@@ -171,9 +172,15 @@ def _write_bitmaps(bitmaps, folder: str, stem: str, diags: list) -> dict:
             # E900 naming ``path`` when it cannot be written; a name matc made, so a link there is replaced
             with atomic_path(path, ".exr", follow_links=False) as tmp:
                 o = oiio.ImageOutput.create(tmp)
-                if o is None or not o.open(tmp, spec):
+                if o is None:
                     raise write_error(path, oiio.geterror() or "cannot create the image")
-                ok = o.write_image(px)
+                try:        # opened inside: however early a signal comes, the file is let go before it goes
+                    if not o.open(tmp, spec):
+                        raise write_error(path, o.geterror() or "cannot create the image")
+                    ok = o.write_image(px)
+                except BaseException:
+                    discard_output(o)
+                    raise
                 o.close()
                 if not ok:
                     raise write_error(path, oiio.geterror() or "cannot write the image")
