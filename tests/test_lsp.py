@@ -46,6 +46,7 @@ def workdir(tmp_path_factory):
     server_command=[sys.executable, "-m", "matc", "lsp"],
     server_env={**os.environ, "PYTHONPATH": str(ROOT)}))
 async def client(request, lsp_client: LanguageClient):
+    _record_published(lsp_client)
     # what real editors say they support: pytest-lsp checks every answer against it
     caps = pytest_lsp.client_capabilities(request.param)
     got = await lsp_client.initialize_session(T.InitializeParams(capabilities=caps))
@@ -61,10 +62,39 @@ def uri(path: Path) -> str:
     return from_fs_path(str(path))
 
 
+WAIT_S = 60
+
+
+def _record_published(client: LanguageClient) -> None:
+    """Keep every publishDiagnostics the client receives, in order, in
+    ``client.published``.  pytest-lsp's wait_for_notification resolves one
+    waiter per method and drops what arrives while none waits: two
+    notifications read in one go lost the second, and a test waiting for it
+    hung the suite."""
+    client.published = []
+    handle = client.protocol._handle_notification
+
+    def recording(method, params):
+        if method == T.TEXT_DOCUMENT_PUBLISH_DIAGNOSTICS:
+            client.published.append(params)
+        handle(method, params)
+    client.protocol._handle_notification = recording
+
+
+async def next_published(client: LanguageClient):
+    """The oldest publishDiagnostics not yet taken (a test failure after WAIT_S)."""
+    import asyncio
+    deadline = asyncio.get_running_loop().time() + WAIT_S
+    while not client.published:
+        assert asyncio.get_running_loop().time() < deadline, f"no diagnostics published in {WAIT_S} s"
+        await asyncio.sleep(0.01)
+    return client.published.pop(0)
+
+
 async def diagnostics(client: LanguageClient, doc: str, version: int) -> list:
-    """The diagnostics published for ``doc`` at ``version``."""
+    """The diagnostics published for ``doc`` at ``version`` (what was published before them is passed over)."""
     while True:
-        got = await client.wait_for_notification(T.TEXT_DOCUMENT_PUBLISH_DIAGNOSTICS)
+        got = await next_published(client)
         if got.uri == doc and got.version == version:
             return got.diagnostics
 
@@ -400,16 +430,14 @@ async def test_only_the_newest_version_is_published(client, workdir):
     doc = uri(path)
     seen = []
     await open_doc(client, path, "material f {\n    output color(front: a)\n}\n")
-    waiting = client.wait_for_notification(T.TEXT_DOCUMENT_PUBLISH_DIAGNOSTICS)
     for v, name in ((2, "b"), (3, "c"), (4, "light()")):    # typed faster than the debounce
         edit(client, doc, v, (1, 24), (1, 24 + (1 if v == 2 else len("b"))), name)
     while True:
-        got = await waiting
+        got = await next_published(client)
         if got.uri == doc:
             seen.append(got.version)
             if got.version == 4:
                 break
-        waiting = client.wait_for_notification(T.TEXT_DOCUMENT_PUBLISH_DIAGNOSTICS)
     # versions only grow (a lint of an older text is never published after a newer one)
     assert seen == sorted(seen) and list(got.diagnostics) == []
 
