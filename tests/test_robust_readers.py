@@ -252,6 +252,33 @@ def test_every_value_replaced_by_every_json_type_is_e503_with_a_location(path):
             assert _schema_valid(text), (path, wrong)
 
 
+def _two_materials(*wrongs) -> dict:
+    """DOC's material twice, the second's fragments each replaced by ``wrongs``' values in turn."""
+    doc = copy.deepcopy(DOC)
+    second = copy.deepcopy(doc["materials"][0])
+    second["name"] = "n"
+    for i, (key, wrong) in enumerate(wrongs):
+        second["fragments"][2 * i + 1][key] = wrong
+    doc["materials"].append(second)
+    return doc
+
+
+def test_the_walk_of_a_wrong_graph_left_to_its_wrong_items_finds_what_the_whole_walk_finds():
+    """schema_check walks only the materials and fragments jsonschema_rs
+    finds wrong: the problems are the ones a walk of the whole document finds
+    (their paths in its numbering, their values its own), also where the
+    limit cuts them short."""
+    from matc.readers import json_graph, schema_check
+    name, one_by_one = json_graph._SCHEMA, json_graph._CHECKED_ONE_BY_ONE
+    docs = [json.loads(_with(DOC, path, wrong)) for path in list(_paths(DOC))[::11] for wrong in ("null", "[1]", "1.5")]
+    many = [_two_materials(("id", "x"), ("fragment", "nope"), ("extra", 1), ("red", [])),
+            _two_materials(("id", -1), ("span", {"line": "a"}))]
+    for doc, limit in [(d, 100) for d in docs + many] + [(d, 3) for d in many]:
+        whole = list(schema_check.problems(name, doc, limit))
+        assert list(schema_check.problems(name, doc, limit, items_of=one_by_one)) == whole, doc
+    assert any(p.at[:2] == ("materials", 1) for p in schema_check.problems(name, many[0], items_of=one_by_one))
+
+
 @pytest.mark.parametrize("where", ["fragment", "id", "name", "format", "version", "materials", "fragments"])
 @pytest.mark.parametrize("wrong", ["[]", "{}", "[[]]", '{"x": []}'])
 def test_unhashable_json_values_through_lint_compile_and_import(tmp_path, where, wrong):

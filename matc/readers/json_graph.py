@@ -173,6 +173,9 @@ class _Doc:
 
 
 _SCHEMA = "matc-graph.schema.json"
+#: The arrays the schema checks item by item (``items`` and nothing on the array
+#: as a whole): a wrong document's walk leaves out the items jsonschema_rs accepts.
+_CHECKED_ONE_BY_ONE = (("materials",), ("materials", "*", "fragments"))
 
 
 @lru_cache(maxsize=1)
@@ -216,7 +219,7 @@ def _findings(value) -> list[tuple[str, bool, str]]:
     breaks the schema."""
     named, root = _named(), schema_check.schema(_SCHEMA)
     out = []
-    for p in schema_check.problems(_SCHEMA, value, MAX_ERRORS):
+    for p in schema_check.problems(_SCHEMA, value, MAX_ERRORS, items_of=_CHECKED_ONE_BY_ONE):
         ptr = _pointer(p.at)
         if p.kind == "unknown-key":
             allowed = ", ".join(map(repr, p.schema.get("properties", {})))

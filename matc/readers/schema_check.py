@@ -11,6 +11,13 @@ graph of 30,000 (on the 2-core CI machine), so a document is first put to
 ``jsonschema_rs`` (the same schema, compiled; 0.25 s for those 30,000): only a
 document it does not accept is walked by ``jsonschema``, which has the last
 word (numbers beyond 64 bits, which jsonschema_rs refuses, are fine there).
+
+A document it does not accept is walked by ``jsonschema`` only where
+jsonschema_rs found something: the items of the arrays a caller names as
+checked item by item (a graph's materials and fragments) that jsonschema_rs
+accepts are left out of the walk, and the walk's paths are put back into the
+whole document's numbering.  One wrong value among 30,000 fragments is then a
+walk of one fragment, not a minute and a half; the problems are the same.
 """
 from __future__ import annotations
 
@@ -85,23 +92,94 @@ def _deepest(e):
     return e
 
 
-def problems(name: str, value, limit: int = 100) -> Iterator[Problem]:
-    """How ``value`` breaks the schema ``matc/data/NAME``, at most ``limit`` problems."""
+def _flagged(name: str, value, limit: int):
+    """The paths jsonschema_rs finds a problem at, the first ``limit`` in
+    document order; None where it cannot say (jsonschema then walks it all)."""
+    fast = _fast(name)
+    if fast is None:
+        return None
+    try:
+        paths = {tuple(e.instance_path) for e in fast.iter_errors(value)}
+    except (ValueError, TypeError, OverflowError):
+        return None
+    return sorted(paths, key=lambda at: [(isinstance(k, str), k) for k in at])[:limit]
+
+
+def _kept(value, pattern: tuple, flagged: list, at: tuple = ()) -> list:
+    """The arrays matching ``pattern`` (keys, "*" for every index) in
+    ``value``, each as (its path, its items' indices some flagged path goes
+    through): ``[(path, [i, ...]), ...]``."""
+    if not pattern:
+        if not isinstance(value, list):
+            return []
+        inside = {p[len(at)] for p in flagged if len(p) > len(at) and p[:len(at)] == at}
+        return [(at, sorted(i for i in inside if isinstance(i, int)))]
+    key, rest = pattern[0], pattern[1:]
+    if key == "*":
+        steps = list(enumerate(value)) if isinstance(value, list) else []
+    else:
+        steps = [(key, value[key])] if isinstance(value, dict) and key in value else []
+    return [got for k, v in steps for got in _kept(v, rest, flagged, (*at, k))]
+
+
+def _pruned(value, arrays: list):
+    """(``value`` with each array of ``arrays`` holding only its kept items, a
+    function putting a path of that document back into ``value``'s numbering)."""
+    keep = dict(arrays)                     # an array's path in ``value`` -> the indices kept
+    above = {path[:j] for path in keep for j in range(len(path))}
+
+    def rebuilt(v, at: tuple):
+        if at in keep and isinstance(v, list):
+            return [rebuilt(v[i], (*at, i)) for i in keep[at]]
+        if at in above and isinstance(v, dict):
+            return {k: rebuilt(x, (*at, k)) for k, x in v.items()}
+        if at in above and isinstance(v, list):
+            return [rebuilt(x, (*at, i)) for i, x in enumerate(v)]
+        return v                            # shared, not copied: the walk only reads
+
+    def renumbered(at: tuple) -> tuple:
+        out: list = []
+        for k in at:
+            kept = keep.get(tuple(out))
+            out.append(kept[k] if kept is not None and isinstance(k, int) and 0 <= k < len(kept) else k)
+        return tuple(out)
+    return rebuilt(value, ()), renumbered
+
+
+def _value_at(value, at: tuple):
+    for k in at:
+        value = value[k]
+    return value
+
+
+def problems(name: str, value, limit: int = 100, items_of: tuple = ()) -> Iterator[Problem]:
+    """How ``value`` breaks the schema ``matc/data/NAME``, at most ``limit``
+    problems.  ``items_of``: patterns of the paths of arrays the schema checks
+    item by item (``items`` alone: no ``minItems``, ``uniqueItems`` or
+    ``contains`` on the array), outer arrays first, e.g. ``(("materials",),
+    ("materials", "*", "fragments"))``."""
     if _accepted_at_once(name, value):
         return
+    walked, renumbered = value, (lambda at: at)
+    flagged = _flagged(name, value, limit) if items_of else None
+    if flagged is not None:
+        arrays = [got for pattern in items_of for got in _kept(value, pattern, flagged)]
+        walked, renumbered = _pruned(value, arrays)
     n = 0
-    for e in validator(name).iter_errors(value):
+    for e in validator(name).iter_errors(walked):
         e = _deepest(e)
-        at = tuple(e.absolute_path)
-        if e.validator == "additionalProperties" and isinstance(e.instance, dict):
+        at, instance = renumbered(tuple(e.absolute_path)), e.instance
+        if walked is not value and isinstance(instance, (dict, list)):
+            instance = _value_at(value, at)         # the document's own, not its pruned copy
+        if e.validator == "additionalProperties" and isinstance(instance, dict):
             allowed = e.schema.get("properties", {})
-            found = [Problem((*at, k), "unknown-key", k, e.schema, True) for k in e.instance if k not in allowed]
-        elif e.validator == "required" and isinstance(e.instance, dict):
-            found = [Problem(at, "missing-key", k, e.schema) for k in e.validator_value if k not in e.instance]
+            found = [Problem((*at, k), "unknown-key", k, e.schema, True) for k in instance if k not in allowed]
+        elif e.validator == "required" and isinstance(instance, dict):
+            found = [Problem(at, "missing-key", k, e.schema) for k in e.validator_value if k not in instance]
         elif "propertyNames" in e.relative_schema_path:
-            found = [Problem((*at, e.instance), "value", e.instance, e.schema)]   # said at its value
+            found = [Problem((*at, instance), "value", instance, e.schema)]   # said at its value
         else:
-            found = [Problem(at, "value", e.instance, e.schema)]
+            found = [Problem(at, "value", instance, e.schema)]
         for p in found:
             yield p
             n += 1
