@@ -142,7 +142,11 @@ def test_a_band_that_raises_on_a_worker_fails_its_target_only(tmp_path, cluster)
 
 
 @pytest.mark.slow
-def test_an_unreachable_scheduler_is_a_clear_error(tmp_path):
+def test_an_unreachable_scheduler_is_a_clear_error(tmp_path, monkeypatch):
+    # Dask's Client retries a refused connection until its timeout: the
+    # product's 10 s, 1 s here (the same path, sooner)
+    from matc.build import distributed
+    monkeypatch.setattr(distributed, "CONNECT_TIMEOUT_S", 1)
     lib = _library(tmp_path, ["a"])
     shutil.copy(ROOT / "matc" / "data" / "stdlib_materials" / "common.mat", lib / "materials" / "common.mat")
     res = build(str(lib / "matc.toml"), scheduler="tcp://127.0.0.1:9")

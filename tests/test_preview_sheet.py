@@ -84,20 +84,21 @@ PLAIN = """material plain {
 @pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS and /proc/self/status are Linux's")
 @pytest.mark.slow
 def test_an_animation_is_written_frame_by_frame_in_the_memory_of_one(tmp_path):
-    # every frame was held to the end (27 bytes a pixel a frame: 150 MiB more
-    # for these 64 frames): each is now encoded and let go before the next
+    # every frame was held to the end (27 bytes a pixel a frame: 81 MiB more
+    # for these 48 frames, past the 48 MiB allowed): each is now encoded and
+    # let go before the next
     from robust_support import BOUNDED_ENV, run_subprocess, vm_peak
     src = tmp_path / "plain.mat"
     src.write_text(PLAIN)
 
     def argv(frames):
-        return ["preview", str(src), "-o", str(tmp_path / f"{frames}.gif"), "--size", "288", "--samples", "1",
+        return ["preview", str(src), "-o", str(tmp_path / f"{frames}.gif"), "--size", "256", "--samples", "1",
                 "--animate", "0:1", "--frames", str(frames)]
     small = vm_peak(argv(2))
-    r = run_subprocess(argv(64), memory_bytes=small + (48 << 20), env=BOUNDED_ENV, timeout=300)
+    r = run_subprocess(argv(48), memory_bytes=small + (48 << 20), env=BOUNDED_ENV, timeout=300)
     assert r.status == 0, r.err[-2000:]
-    n, spec, centres = frames_of(tmp_path / "64.gif")
-    assert n == 64 and (spec.width, spec.height) == (288, 288) and len(set(centres)) > 32
+    n, spec, centres = frames_of(tmp_path / "48.gif")
+    assert n == 48 and (spec.width, spec.height) == (256, 256) and len(set(centres)) > 24
 
 
 @pytest.mark.parametrize("args, words", [

@@ -318,10 +318,13 @@ def preview_checks(material: Material, settings: PreviewSettings, context: Optio
     _prepared(material, settings, context)
 
 
-def _prepared(material: Material, settings: PreviewSettings, context: Optional[BakeContext]) -> tuple:
-    """(the preview's context, front, back, cut open, {side: (material, swapped)}), or MatcError."""
+def _prepared(material: Material, settings: PreviewSettings, context: Optional[BakeContext],
+              check_settings: bool = True) -> tuple:
+    """(the preview's context, front, back, cut open, {side: (material, swapped)}), or MatcError.
+    ``check_settings`` False: an animation's later frame, whose settings its first frame checked."""
     from matc.engines.evaluate import check_context, environment_problems
-    settings.check()
+    if check_settings:
+        settings.check()
     context = preview_context(context)
     has_front, has_back = sides(material, settings.label)
     if not (has_front or has_back):
@@ -346,9 +349,14 @@ def render(material: Material, settings: PreviewSettings = PreviewSettings(),
            context: Optional[BakeContext] = None) -> np.ndarray:
     """The preview's linear colour, (height, width, 3) float64; NaN pixels are NAN_COLOR.
     Raises MatcError for what the context lacks (E700/E703) or a missing output (E701)."""
-    size, height = settings.shape
+    return _filled(render_rows(material, settings, context), settings.shape)
+
+
+def _filled(rows: Iterator, shape: tuple) -> np.ndarray:
+    """The (height, width, 3) float64 picture of render_rows' bands."""
+    size, height = shape
     out = np.empty((height, size, 3), dtype=np.float64)
-    for y0, y1, px in render_rows(material, settings, context):
+    for y0, y1, px in rows:
         out[y0:y1] = px
     return out
 
@@ -360,6 +368,14 @@ def render_rows(material: Material, settings: PreviewSettings = PreviewSettings(
     checks (E700, E701, E703) are made here, before the first band."""
     prepared = _prepared(material, settings, context)
     return _rows(material, settings, *prepared)
+
+
+def _later_frame_rows(material: Material, settings: PreviewSettings, context: BakeContext) -> Iterator:
+    """render_rows of an animation's frame after the first, which checked the
+    settings: the display transform's check alone (it builds the OpenColorIO
+    configuration) cost a quarter of a 256² frame.  The context's checks are
+    made again: the frame's time is its own."""
+    return _rows(material, settings, *_prepared(material, settings, context, check_settings=False))
 
 
 def _rows(material: Material, settings: PreviewSettings, context, has_front, has_back, cut, prepared) -> Iterator:
@@ -535,9 +551,10 @@ def frames_of(material: Material, settings: PreviewSettings, context: Optional[B
     if settings.animate is None:
         yield render(material, settings, context)
         return
-    context = context or BakeContext()
-    for t in settings.animate.times():
-        yield render(material, settings, context.replace(time=t))
+    context, times = context or BakeContext(), settings.animate.times()
+    yield render(material, settings, context.replace(time=times[0]))
+    for t in times[1:]:
+        yield _filled(_later_frame_rows(material, settings, context.replace(time=t)), settings.shape)
 
 
 def preview_to_file(material: Material, path: str, settings: PreviewSettings = PreviewSettings(),
@@ -569,7 +586,7 @@ def preview_to_file(material: Material, path: str, settings: PreviewSettings = P
         return None
     context, times = context or BakeContext(), a.times()    # as frames_of times them
     rows = render_rows(material, settings, context.replace(time=times[0]))
-    later = (render_rows(material, settings, context.replace(time=t)) for t in times[1:])
+    later = (_later_frame_rows(material, settings, context.replace(time=t)) for t in times[1:])
     _write((_encoded_frame(r, encode, settings.shape) for r in itertools.chain([rows], later)), path, fmt, attrs,
            count=count)
     return None
