@@ -118,12 +118,16 @@ def _check_every_target(program, label="color", side="front", context=None):
         hlsl = emit_shader(program, "hlsl", stage=stage, **kw).output.decode()
         assert_hlsl_compiles(hlsl, {"fragment": "frag", "compute": "comp"}[stage])
         assert_msl_parses(emit_shader(program, "msl", stage=stage, **kw).output.decode(), None)
+    compiled = set()
     for model in ("5.0", "6.0"):
         res = emit_shader(program, "hlsl", hlsl_model=model, **kw)
         fn = res.interface["function"]
         text = res.output.decode()
         assert f"void {fn['name']}_float(" in text and "register(" not in text
-        assert_hlsl_compiles(text + hlsl_entry(fn), "frag", "matc_check_main")
+        code = "\n".join(line for line in text.splitlines() if not line.startswith("//"))
+        if code not in compiled:     # the two models' code is often the same but for the header: compile it once
+            compiled.add(code)
+            assert_hlsl_compiles(text + hlsl_entry(fn), "frag", "matc_check_main")
     res = emit_shader(program, "msl", **kw)
     assert_msl_parses(res.output.decode(), res.interface["function"])
 

@@ -4,6 +4,7 @@ browsers' and wgpu-native's front end); its literals, its scene layout, and
 the command.  Running it against the evaluator is tests/test_wgpu_engine.py."""
 from __future__ import annotations
 
+import functools
 import json
 import re
 from pathlib import Path
@@ -113,13 +114,19 @@ def test_the_scene_struct_always_holds_the_exact_zero_first():
     assert "var<storage, read> matc_scene: MatcScene;" in res.source
 
 
-def _schema_errors(interface) -> list[str]:
+@functools.lru_cache(maxsize=None)
+def _interface_validator():
+    """The schema is checked once (against its metaschema: 90 % of the time of
+    checking it before each of some 190 interfaces)."""
     import jsonschema
     from matc.backends.wgsl import INTERFACE_SCHEMA
     jsonschema.Draft202012Validator.check_schema(INTERFACE_SCHEMA)
-    v = jsonschema.Draft202012Validator(INTERFACE_SCHEMA)
+    return jsonschema.Draft202012Validator(INTERFACE_SCHEMA)
+
+
+def _schema_errors(interface) -> list[str]:
     return [f"{'/'.join(map(str, e.absolute_path))}: {e.message}"
-            for e in v.iter_errors(json.loads(json.dumps(interface)))]
+            for e in _interface_validator().iter_errors(json.loads(json.dumps(interface)))]
 
 
 @pytest.mark.slow      # every stdlib material in every form through the schema: ~10 s
