@@ -39,6 +39,15 @@ def pytest_collection_modifyitems(session, config, items):
     slow = {item.path for item in items if item.get_closest_marker("slow") is not None}
     items[:] = sorted(items, key=lambda item: item.path not in slow)
 
+# The in-process runs stand for a matc process, so the worker's cyclic
+# collector is tuned as matc tunes its own (matc.system.collector): at
+# CPython's defaults its passes walked the worker's whole heap, half the CPU
+# of an 80,000-deep lint (7.1 s, against 4.3 s tuned).  A library caller's
+# settings are left alone: tests/test_collector.py checks that in a process
+# of its own.
+from matc.system import collector  # noqa: E402
+collector.tune()
+
 # A background job of a non-interactive shell (`nohup pytest ... &`) starts
 # with SIGINT (and, under nohup, SIGHUP) ignored, and a process a test starts
 # inherits that, so the tests that interrupt a run would see it ignore the
