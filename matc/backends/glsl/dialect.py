@@ -39,6 +39,12 @@ class Glsl:
     #: the function pinning a value's rounding (see pins), or "" where the
     #: language's ``precise`` is all the driver needs to be told (OpenGL)
     exact = ""
+    #: a chain of choices (a ramp's segment and look-ups) as one assignment
+    #: per choice rather than one nested ``c0 ? v0 : c1 ? v1 : ...``: GLSL's
+    #: ``?:`` evaluates one side only, so glslang (and Mesa) give each nested
+    #: one a branch of its own; SPIRV-Cross then wrote leather's HLSL as 612 KB
+    #: of nested ifs.  ``v = c ? k : v`` of plain operands is one select.
+    chain_statements = True
 
     def library(self) -> dict:
         from matc.backends.glsl.library import helpers

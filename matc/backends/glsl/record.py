@@ -247,10 +247,8 @@ class Recorder:
         pos = [self.lit(p) for p in positions]
         if v.value is not None:
             return self.lit(SCALAR.segment(v.value, [p.value for p in pos]), "int")
-        text = "-1"
-        for i in range(len(pos) - 2, -1, -1):
-            text = self.lang.select(f"({pos[i].text} <= {v.text} && {v.text} < {pos[i + 1].text})", str(i), text)
-        return self.bind(text, "int")
+        return self.choice("int", "-1", [(f"({pos[i].text} <= {v.text} && {v.text} < {pos[i + 1].text})", str(i))
+                                         for i in range(len(pos) - 1)])
 
     def take(self, seq, i):
         vals = [self.lit(x) for x in seq]
@@ -258,10 +256,27 @@ class Recorder:
             return vals[i if not isinstance(i, Expr) else i.value]
         if len({v.text for v in vals}) == 1:
             return vals[0]
-        text = vals[-1].text
-        for k in range(len(vals) - 2, -1, -1):
-            text = self.lang.select(f"{i.text} == {k}", vals[k].text, text)
-        return self.bind(text, "float")
+        return self.choice("float", vals[-1].text, [(f"{i.text} == {k}", vals[k].text) for k in range(len(vals) - 1)])
+
+    def choice(self, kind: str, otherwise: str, cases: list) -> Expr:
+        """The value of the first of ``cases`` (condition, value) whose
+        condition holds, else ``otherwise``: nested selects, or where the
+        dialect says (chain_statements) and there are two cases or more, a
+        local assigned once a case, last case first, so the first that holds
+        is the one left."""
+        if not self.lang.chain_statements or len(cases) < 2:        # one select of plain operands is no branch
+            text = otherwise
+            for cond, value in reversed(cases):
+                text = self.lang.select(cond, value, text)
+            return self.bind(text, kind)
+        key = (kind, " ".join(["choice", otherwise, *(f"{c} ? {v}" for c, v in cases)]))
+        got = self.known.get(key)
+        if got is None:
+            name = self.name(self.lang.prefix(kind))
+            self.lines.append(f"{self.indent}{self.lang.mutable(kind, name, otherwise)}")
+            self.lines += [f"{self.indent}{name} = {self.lang.select(c, v, name)};" for c, v in reversed(cases)]
+            got = self.known[key] = Expr(self, name, kind)
+        return got
 
     # -- the scene -------------------------------------------------------------
     def surface(self, name: str):

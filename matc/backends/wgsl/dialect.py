@@ -43,6 +43,7 @@ class Wgsl(Glsl):
     name = "WGSL"
     vec3_type = "vec3<f32>"
     exact = "matc_exact"
+    chain_statements = False        # select() evaluates both sides: a nested one is no branch
 
     def library(self) -> dict:
         from matc.backends.wgsl.library import helpers
