@@ -247,7 +247,7 @@ class Recorder:
         pos = [self.lit(p) for p in positions]
         if v.value is not None:
             return self.lit(SCALAR.segment(v.value, [p.value for p in pos]), "int")
-        return self.choice("int", "-1", [(f"({pos[i].text} <= {v.text} && {v.text} < {pos[i + 1].text})", str(i))
+        return choice(self, "int", "-1", [(f"({pos[i].text} <= {v.text} && {v.text} < {pos[i + 1].text})", str(i))
                                          for i in range(len(pos) - 1)])
 
     def take(self, seq, i):
@@ -256,27 +256,8 @@ class Recorder:
             return vals[i if not isinstance(i, Expr) else i.value]
         if len({v.text for v in vals}) == 1:
             return vals[0]
-        return self.choice("float", vals[-1].text, [(f"{i.text} == {k}", vals[k].text) for k in range(len(vals) - 1)])
+        return choice(self, "float", vals[-1].text, [(f"{i.text} == {k}", vals[k].text) for k in range(len(vals) - 1)])
 
-    def choice(self, kind: str, otherwise: str, cases: list) -> Expr:
-        """The value of the first of ``cases`` (condition, value) whose
-        condition holds, else ``otherwise``: nested selects, or where the
-        dialect says (chain_statements) and there are two cases or more, a
-        local assigned once a case, last case first, so the first that holds
-        is the one left."""
-        if not self.lang.chain_statements or len(cases) < 2:        # one select of plain operands is no branch
-            text = otherwise
-            for cond, value in reversed(cases):
-                text = self.lang.select(cond, value, text)
-            return self.bind(text, kind)
-        key = (kind, " ".join(["choice", otherwise, *(f"{c} ? {v}" for c, v in cases)]))
-        got = self.known.get(key)
-        if got is None:
-            name = self.name(self.lang.prefix(kind))
-            self.lines.append(f"{self.indent}{self.lang.mutable(kind, name, otherwise)}")
-            self.lines += [f"{self.indent}{name} = {self.lang.select(c, v, name)};" for c, v in reversed(cases)]
-            got = self.known[key] = Expr(self, name, kind)
-        return got
 
     # -- the scene -------------------------------------------------------------
     def surface(self, name: str):
@@ -399,3 +380,24 @@ class Recorder:
         comment = f"   // {comment_text(note)}" if note else ""
         self.lines.append(f"{self.indent}{self.lang.local('vec3', name, text)}{comment}")
         return tuple(Expr(self, f"{name}.{a}", "float", c.value) for c, a in zip(value, "xyz"))
+
+
+def choice(rec: Recorder, kind: str, otherwise: str, cases: list) -> Expr:
+    """The value of the first of ``cases`` (condition, value) whose
+    condition holds, else ``otherwise``: nested selects, or where the
+    dialect says (chain_statements) and there are two cases or more, a
+    local assigned once a case, last case first, so the first that holds
+    is the one left."""
+    if not rec.lang.chain_statements or len(cases) < 2:        # one select of plain operands is no branch
+        text = otherwise
+        for cond, value in reversed(cases):
+            text = rec.lang.select(cond, value, text)
+        return rec.bind(text, kind)
+    key = (kind, " ".join(["choice", otherwise, *(f"{c} ? {v}" for c, v in cases)]))
+    got = rec.known.get(key)
+    if got is None:
+        name = rec.name(rec.lang.prefix(kind))
+        rec.lines.append(f"{rec.indent}{rec.lang.mutable(kind, name, otherwise)}")
+        rec.lines += [f"{rec.indent}{name} = {rec.lang.select(c, v, name)};" for c, v in reversed(cases)]
+        got = rec.known[key] = Expr(rec, name, kind)
+    return got
