@@ -1,4 +1,5 @@
-"""A bake's files are written on a thread of their own (one for a set) while the next bands are
+"""A bake's files are written on a thread of their own (one for a set, and one for its height
+once the range is known) while the next bands are
 evaluated: the bytes are those of a serial write, the writer's errors reach
 the caller, and an interrupted bake leaves neither a file nor the thread."""
 from __future__ import annotations
@@ -133,3 +134,30 @@ def test_a_sets_files_share_one_writer_thread_and_hold_a_serial_writes_bytes(tmp
         bake_set_plan(SetBake(plan_set(m, (n,), "front", BakeContext()), s, MapOptions(), m.name),
                       {n: str(alone)}, band_points=40 * 2)
         assert alone.read_bytes() == (tmp_path / f"{n}.png").read_bytes(), n
+
+
+def test_a_sets_height_is_encoded_on_a_writer_thread_of_its_own_with_a_serial_writes_bytes(tmp_path, monkeypatch,
+                                                                                          material):
+    """A height's range is known at the end: its PNG was then encoded on the calling thread, after the
+    other files' thread had finished, one core idle.  Its rows are read back here and encoded on a thread
+    of their own while the set's writer thread finishes; the file the bytes of the height baked alone."""
+    from matc.run.maps import MapOptions, plan_set
+    from matc.run.set_baker import SetBake, bake_set_plan
+    m = material(SOURCE.replace("light(direct_and_ambient))\n}", "light(direct_and_ambient))\n"
+                                "    output displacement(front: n * 0.02)\n}"))
+    s = BakeSettings(width=40, height=30, engine="numpy")
+    real, on = ImageWriter.write, {}
+
+    def recorded(self, y0, y1, px):
+        on.setdefault(os.path.basename(self.path), set()).add(threading.current_thread().name)
+        real(self, y0, y1, px)
+    monkeypatch.setattr(ImageWriter, "write", recorded)
+    paths = {n: str(tmp_path / f"{n}.png") for n in ("albedo", "height", "normal")}
+    bake_set_plan(SetBake(plan_set(m, tuple(paths), "front", BakeContext()), s, MapOptions(), m.name), paths,
+                  band_points=40 * 2)
+    assert on == {f"{n}.png": {"matc-write"} for n in paths} and writer_threads() == []
+    alone = tmp_path / "alone" / "height.png"
+    alone.parent.mkdir()
+    bake_set_plan(SetBake(plan_set(m, ("height",), "front", BakeContext()), s, MapOptions(), m.name),
+                  {"height": str(alone)}, band_points=40 * 2)
+    assert alone.read_bytes() == (tmp_path / "height.png").read_bytes()

@@ -331,7 +331,8 @@ class BehindWriter:
     turn: a thread a file (six for a PNG set of albedo, normal, height,
     roughness, metallic and ORM) spent their time passing the GIL between them
     (bench_pbr's set at 2048², CPU s, best of 6 on a loaded two-core host:
-    1.98 with six threads, 1.74 with one, wall 2.40 and 1.76 s).  At most ``depth`` bands wait, so memory stays bounded.  A
+    1.98 with six threads, 1.74 with one, wall 2.40 and 1.76 s); a set's height, encoded once its range is known, has a
+    thread of its own beside it (matc.run.set_baker).  At most ``depth`` bands wait, so memory stays bounded.  A
     writer's error is raised on the calling thread, at the next band or at finish."""
 
     def __init__(self, *writers: ImageWriter, depth: int = 2):

@@ -13,7 +13,8 @@ at the end (it is normalised or recorded): its bands are spooled to an
 anonymous temporary file beside the output (4 bytes a pixel on disk, 8 in
 float64; deleted however the bake ends) while its range is gathered band by
 band, then read back and written band by band, so memory stays one band
-whatever the size.
+whatever the size: encoded on a writer thread of its own while the set's
+writer thread finishes the other files' last bands.
 """
 from __future__ import annotations
 
@@ -300,17 +301,24 @@ def _finish_heights(plan: SetPlan, sinks: dict, options: MapOptions) -> None:
 
 def _write_spooled(stack: contextlib.ExitStack, sinks: dict, paths: dict, settings: BakeSettings,
                    options: MapOptions, follow_links: bool) -> None:
-    """The spooled height maps written, band by band, still before any rename."""
+    """The spooled height maps written, band by band, still before any rename: the rows read back
+    and normalised here, converted and encoded on a writer thread of their own (BehindWriter), so the
+    tail of a set, its height's PNG once the range is known, is not all on one core."""
     W, H = settings.width, settings.height
     for name, sink in sinks.items():
         if sink.spool is None:
             continue
         w = _open(stack, paths[name], sink, settings, follow_links)
         step = max(1, BAND_POINTS // W)     # in bands, so the encoder's temporaries stay small
+        behind = None
         try:
+            behind = BehindWriter(w)
             for y0, y1, h in sink.spool.bands(H, step):
-                w.write(y0, y1, normalized(h, *sink.range) if options.height_range == "normalized" else h)
+                behind.write(y0, y1, normalized(h, *sink.range) if options.height_range == "normalized" else h)
+            behind.finish()
         except BaseException:   # a failure or a signal: the file is discarded, its writer let go quietly
+            if behind is not None:
+                behind.abandon()
             w.abandon()
             raise
         w.close()
@@ -348,7 +356,7 @@ def _written(plan: SetPlan, sinks: dict, paths: dict, meters: dict, material_nam
 
 def _write_all(stack: contextlib.ExitStack, job: SetBake, bands, sinks: dict, paths: Optional[dict],
                follow_links: bool, progress) -> dict:
-    """Every band into the sinks, each writer finished or, on any failure,
+    """Every band into the sinks, then the spooled heights, each writer finished or, on any failure,
     abandoned; the meters of the seams measured on the way."""
     # where the analysis could not show the set tiles, its packages go by the seam measured here
     meters = {m.name: SeamMeter() for m in job.plan.maps} if job.plan.tiles is False else {}
@@ -357,6 +365,9 @@ def _write_all(stack: contextlib.ExitStack, job: SetBake, bands, sinks: dict, pa
         if paths is not None:
             _open_sinks(stack, job.plan, sinks, paths, job.settings, follow_links, writing)
         _stream(bands, job.settings, sinks, meters, writing, progress)
+        _finish_heights(job.plan, sinks, job.options)
+        if paths is not None:   # while the writer thread finishes the last bands of the other files
+            _write_spooled(stack, sinks, paths, job.settings, job.options, follow_links)
         if writing.behind is not None:
             writing.behind.finish()
     except BaseException:
@@ -364,7 +375,6 @@ def _write_all(stack: contextlib.ExitStack, job: SetBake, bands, sinks: dict, pa
         raise
     for w in writing.writers:
         w.close()
-    _finish_heights(job.plan, sinks, job.options)
     return meters
 
 
@@ -398,7 +408,6 @@ def bake_set_plan(job: SetBake, paths: Optional[dict] = None, *,
         with contextlib.ExitStack() as stack:
             meters = _write_all(stack, job, computed, sinks, paths, follow_links, progress)
             if paths is not None:
-                _write_spooled(stack, sinks, paths, job.settings, job.options, follow_links)
                 if job.single and job.settings.shrink_constant:
                     _shrink_constant(sinks, paths, job.settings)
                 written = _written(job.plan, sinks, paths, meters, job.material_name)
