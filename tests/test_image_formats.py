@@ -394,3 +394,30 @@ def test_bytes_by_table_are_the_float64_arithmetics(srgb, channels):
     enc = Encoding("png", "color" if srgb else "data", "uint8", None)
     got, want = to_file_values(px, enc), _file_values(px, enc)
     assert got.dtype == want.dtype == np.uint8 and np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("pixel_type", ["uint8", "uint16"])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_linear_data_values_are_the_float64_arithmetics(pixel_type, dtype):
+    # linear data to integers in fewer passes (matc.imageio.files._linear_values): the same values as
+    # _file_values's at every level's first float32 and 50 floats either side, at random bit patterns
+    # (negative, NaN, inf, above 1) and at the special values
+    from matc.imageio.files import Encoding, _file_values, to_file_values
+    top = 255 if pixel_type == "uint8" else 65535
+    enc = Encoding("png", "data", pixel_type, None)
+    lo, hi = np.zeros(top, np.int64), np.full(top, 0x3F800000, np.int64)
+    ks = np.arange(1, top + 1)
+    while (lo < hi).any():              # each level's first float32, by its bits
+        mid = (lo + hi) // 2
+        ok = np.floor(mid.astype(np.uint32).view(np.float32).astype(np.float64) * top + 0.5) >= ks
+        lo, hi = np.where(ok, lo, mid + 1), np.where(ok, mid, hi)
+    bits = np.concatenate([(hi[:, None] + np.arange(-50, 50)).ravel(),
+                           np.random.default_rng(7).integers(0, 1 << 32, 300_000),
+                           [0, 1, 0x80000000, 0x7F800000, 0xFF800000, 0x7FC00000, 0xFFC00000, 0x3F800000,
+                            0x3F7FFFFF, 0x3F800001, 0x7F7FFFFF, 0xFF7FFFFF]])
+    with np.errstate(invalid="ignore"):         # signalling NaNs' bits, widened
+        values = bits.astype(np.uint32).view(np.float32).astype(dtype)
+    px = np.resize(values, (len(values) // 3 + 1) * 3).reshape(-1, 1, 3)
+    got, want = to_file_values(px, enc), _file_values(px, enc)
+    assert got.dtype == want.dtype == np.dtype(pixel_type) and np.array_equal(got, want)
+    assert np.array_equal(to_file_values(px[..., :1], enc), want[..., :1])     # one channel, a strided view

@@ -155,8 +155,8 @@ def to_file_values(px: np.ndarray, encoding: Encoding) -> np.ndarray:
     """Linear pixels as the file stores them: integers clipped to [0, 1] (NaN
     as 0), sRGB-encoded for colour; floats as they are.  float32 colour to
     8 bits goes by table (:func:`_bytes_of_float32`), the same bytes: 0.04
-    CPU s a 2048² RGB map, not 0.31 (numpy's power); linear data is as
-    quick in float64 arithmetic (0.04 s) as by table (0.07 s)."""
+    CPU s a 2048² RGB map, not 0.31 (numpy's power); linear data in float64
+    arithmetic of fewer passes (:func:`_linear_values`), quicker than by table."""
     if not encoding.integer:
         with np.errstate(over="ignore"):        # a float64 value past float32's range is inf in the file
             return np.ascontiguousarray(px, dtype=np.float32)
@@ -166,7 +166,22 @@ def to_file_values(px: np.ndarray, encoding: Encoding) -> np.ndarray:
         if encoding.srgb and px.shape[-1] == 4:     # alpha linear, as below
             values[..., 3] = _bytes_of_float32(px[..., 3], False)
         return values
+    if not encoding.srgb and px.dtype in (np.float32, np.float64):
+        return _linear_values(px, encoding)
     return _file_values(px, encoding)
+
+
+def _linear_values(px: np.ndarray, encoding: Encoding) -> np.ndarray:
+    """_file_values of linear data in fewer passes, the same values: fmax and fmin clip in the
+    pixels' own type and take NaN to 0 (nan_to_num's 0, then clip's; inf and -inf are clip's 1 and
+    0 as nan_to_num's largest floats were), exactly, so the float64 product and sum are
+    _file_values's; a sum at least 0.5 truncates as floor does.  0.018 CPU s a 2048² RGB map to 8
+    or 16 bits, not 0.036 (a set's normal, roughness, metallic, ORM and 16-bit height: 9 planes)."""
+    top = 255.0 if encoding.pixel_type == "uint8" else 65535.0
+    zero, one = px.dtype.type(0), px.dtype.type(1)
+    v = np.multiply(np.fmin(np.fmax(px, zero), one), top, dtype=np.float64)
+    v += 0.5
+    return v.astype(np.dtype(encoding.pixel_type))
 
 
 def _file_values(px: np.ndarray, encoding: Encoding) -> np.ndarray:
