@@ -217,18 +217,20 @@ def test_maps_share_their_subgraphs(monkeypatch):
     assert calls == {64: 1}                 # one band, one noise for three maps
     calls.clear()
     baked(NOISY, ["albedo", "color", "height", "normal"])
-    # the band's one walk of every root at its 64 samples; the 4 x 8 samples around them, which the normal
-    # differentiates across, a walk of the displacement alone (matc.run.map_bands.ring_apart): no point twice
-    assert calls == {64: 1, 32: 1}
+    # the band's one walk of every root at its 64 samples, the displacement's fragments at the 4 x 8 samples
+    # around them too, which the normal differentiates across (matc.run.map_bands.ring_apart): no point twice
+    assert calls == {64 + 32: 1}
     calls.clear()
     baked(NOISY, ["normal"])                # a normal alone: the same points, no walk at the 9 x 9 corners
     assert calls == {64 + 32: 1}
 
 
-def test_a_normals_ring_of_samples_is_a_walk_of_the_displacement_alone(monkeypatch):
+def test_a_normals_ring_of_samples_joins_the_band_for_the_displacements_fragments_alone(monkeypatch):
     """Where other roots are baked, a band's pixels fill a tile (BAND_POINTS) and the normal's ring of
-    samples is walked for the displacement's fragments alone: the ring's points would otherwise take every
-    root's fragments (the albedo's ramp) and the band's rows would shrink to make room for them."""
+    samples is evaluated for the displacement's fragments alone: the ring's points would otherwise take every
+    root's fragments (the albedo's ramp) and the band's rows would shrink to make room for them.  Those
+    fragments take the ring's points beside the band's in the same walk (matc.engines.evaluate's
+    evaluate_joined): a walk of the ring apart paid each of them its fixed cost again a band."""
     from matc.engines.bands import BAND_POINTS
     from matc.ir.fragments import Light, Noise, Ramp
     from matc.engines import evaluate as ev
@@ -241,14 +243,21 @@ def test_a_normals_ring_of_samples_is_a_walk_of_the_displacement_alone(monkeypat
     monkeypatch.setattr(ev._Evaluator, "fragment", counting)
     monkeypatch.setenv("MATC_BAKE_THREADS", "1")
     width = 128
-    baked(NOISY, ["albedo", "normal"], n=width, samples=1)
-    sizes = {n for n, _ in walked}
+    px = baked(NOISY, ["albedo", "normal"], n=width, samples=1).pixels["m"]
     rows = BAND_POINTS // width                     # every band but the last: its rows fill a tile
     ring = 2 * width + 2 * rows
-    assert BAND_POINTS in sizes and ring in sizes and max(sizes) == BAND_POINTS, sizes
-    at_ring = {t for n, t in walked if n == ring}
-    assert Noise in at_ring and not at_ring & {Light, Ramp}, at_ring
-    assert Ramp in {t for n, t in walked if n == BAND_POINTS}
+    at_band = {t for n, t in walked if n == BAND_POINTS}
+    at_both = {t for n, t in walked if n == BAND_POINTS + ring}
+    assert Noise in at_both and Noise not in at_band and not at_both & {Light, Ramp}, (at_both, at_band)
+    assert Ramp in at_band and not [n for n, _ in walked if n == ring]       # no walk of the ring alone
+    # the same bits as the ring walked apart, as the normal alone and another engine's normal are made
+    from matc.run import map_bands
+    monkeypatch.setattr(map_bands, "BAND_POINTS", 0)    # bands of a row, each "past a tile": the ring apart
+    walked.clear()
+    apart = baked(NOISY, ["albedo", "normal"], n=width, samples=1).pixels["m"]
+    assert {n for n, t in walked if t is Noise} == {width, 2 * width + 2}
+    for name in ("albedo", "normal"):
+        assert px[name].tobytes() == apart[name].tobytes(), name
 
 
 def test_pattern_writes_every_material(tmp_path):

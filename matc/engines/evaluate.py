@@ -451,13 +451,85 @@ def evaluate_roots(material: Material, roots, *, points: Mapping, context: Optio
             vals[step.fid] = c if c is not None else ev.fragment(step.fid, step.frag, vals)
             for r in step.frees:        # free what nobody reads any more
                 del vals[r]
-        outs = []
-        for root in roots:
-            out = np.empty((n, 3), dtype=dt)
-            for i, c in enumerate(vals[root]):
-                out[:, i] = c
-            outs.append(out)
+        outs = [_columns(vals[root], n, dt) for root in roots]
     return outs
+
+
+def _columns(channels: tuple, n: int, dt) -> np.ndarray:
+    """A fragment's three channels (arrays of n, or numbers) as one (n, 3) array."""
+    out = np.empty((n, 3), dtype=dt)
+    for i, c in enumerate(channels):
+        out[:, i] = c
+    return out
+
+
+def _per_point(v, n: int) -> bool:
+    return isinstance(v, np.ndarray) and v.ndim >= 1 and len(v) == n
+
+
+def _joined(points: Mapping, extra: Mapping) -> dict:
+    """``points`` then ``extra``: each per-point array joined, what every point shares (a flat
+    plane's normal, a position's z) kept."""
+    n = len(points["u"])
+
+    def join(a, b):
+        if isinstance(a, tuple):
+            return tuple(join(x, y) for x, y in zip(a, b))
+        return np.concatenate([a, b]) if _per_point(a, n) else a
+    return {k: join(v, extra[k]) for k, v in points.items()}
+
+
+class _Heads:
+    """The values a fragment evaluated at ``points`` alone reads: a value of the joined points
+    (evaluate_joined) as its first n, each taken once."""
+
+    def __init__(self, vals: dict, joined: set, n: int, total: int):
+        self.vals, self.joined, self.n, self.total = vals, joined, n, total
+        self.heads: dict = {}
+
+    def __getitem__(self, fid: int):
+        if fid not in self.joined:
+            return self.vals[fid]
+        got = self.heads.get(fid)
+        if got is None:
+            got = self.heads[fid] = tuple(c[:self.n] if _per_point(c, self.total) else c for c in self.vals[fid])
+        return got
+
+
+def evaluate_joined(material: Material, roots, joined_root: int, *, points: Mapping, extra: Mapping,
+                    context: Optional[BakeContext] = None, dtype=np.float32) -> tuple:
+    """(the values of ``roots`` at ``points``, and of ``joined_root``, one of them, at the points
+    ``extra``) from one walk: the fragments ``joined_root`` needs are evaluated at both sets of
+    points at once (their arrays joined), every other fragment at ``points`` alone, reading the
+    first part of the joined values.  A fragment's value at a point is its value wherever else the
+    point is, so these are evaluate_roots's values at ``points`` and at ``extra``.  A normal's ring
+    of samples (matc.run.map_bands) is its displacement's fragments at a few points more: walked
+    apart, every one of them paid its fixed cost a second time a band (bench_pbr's stone at 2048²:
+    the perlin noise at the ring's 4,112 points took half the CPU of its 16,384 points')."""
+    context = context or BakeContext()
+    dt = np.dtype(dtype)
+    roots = tuple(roots)
+    n, total = len(points["u"]), len(points["u"]) + len(extra["u"])
+    steps = _plan(material, roots, context, dt)
+    joined = set(needed(material, joined_root, context))
+    both = _Evaluator(material, _joined(points, extra), context, dt)
+    alone = _Evaluator(material, points, context, dt)
+    vals: dict[int, tuple] = {}
+    heads = _Heads(vals, joined, n, total)
+    with np.errstate(all="ignore"):
+        for step in steps:
+            if step.constant is not None:
+                vals[step.fid] = step.constant
+            elif step.fid in joined:
+                vals[step.fid] = both.fragment(step.fid, step.frag, vals)
+            else:
+                vals[step.fid] = alone.fragment(step.fid, step.frag, heads)
+            for r in step.frees:
+                del vals[r]
+                heads.heads.pop(r, None)
+        outs = [_columns(heads[root], n, dt) for root in roots]
+        ring = _columns(tuple(c[n:] if _per_point(c, total) else c for c in vals[joined_root]), total - n, dt)
+    return outs, ring
 
 
 # --------------------------------------------------------------------------- bake plane

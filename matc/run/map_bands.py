@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from matc.engines.bands import BAND_POINTS, BakeSettings, box_filter, evaluate_tiled, sample_mean
-from matc.engines.evaluate import plane_points, sample_offsets, surface_points
+from matc.engines.evaluate import evaluate_joined, plane_points, sample_offsets, surface_points
 from matc.run.maps import MapOptions, SetPlan
 
 
@@ -113,15 +113,17 @@ def ring_apart(plan: SetPlan) -> bool:
     evaluated at the ring too, 2 sample rows a band that its own rows then
     make room for (at 2048 wide, 5 rows a band instead of 8: 40% more
     points for every fragment, and 60% more bands, each a walk's fixed cost).
-    The ring's walk is of the displacement's few fragments."""
+    The displacement's few fragments take the ring's points beside the band's
+    in the same walk (matc.engines.evaluate.evaluate_joined)."""
     return plan.slope_root is not None and any(r != plan.slope_root for r in plan.roots)
 
 
 def _walk(plan: SetPlan, settings: BakeSettings, rows: tuple, roots: list) -> tuple:
     """(each root's values at the band's samples, and where a normal is made,
     the slope root's heights framed by its ring) from one numpy walk of the
-    graph, and where the ring goes apart (:func:`ring_apart`) a walk of the
-    slope root at the ring's points."""
+    graph; where the ring goes apart (:func:`ring_apart`) the slope root's
+    fragments alone take the ring's points too, in the same walk, or in a
+    walk of their own past a tile's points."""
     ctx = plan.context
     pts = plane_points(settings.width, settings.height, context=ctx, samples=settings.samples, rows=rows,
                        side=settings.side, dtype=settings.dtype)
@@ -130,10 +132,14 @@ def _walk(plan: SetPlan, settings: BakeSettings, rows: tuple, roots: list) -> tu
         return evaluate_tiled(plan.material, roots, settings, ctx, pts), None
     halo = halo_points(settings, rows, ctx)
     if ring_apart(plan) and roots != [plan.slope_root]:
-        vals = evaluate_tiled(plan.material, roots, settings, ctx, pts)
-        ring = height_of(evaluate_tiled(plan.material, [plan.slope_root], settings, ctx, halo)[0])
+        if n <= BAND_POINTS:    # the ring joins the band's points for the displacement's fragments alone
+            vals, ring = evaluate_joined(plan.material, roots, plan.slope_root, points=pts, extra=halo,
+                                         context=ctx, dtype=settings.dtype)
+        else:                   # a band of one row past a tile: in tiles, the ring a walk of its own
+            vals = evaluate_tiled(plan.material, roots, settings, ctx, pts)
+            ring = evaluate_tiled(plan.material, [plan.slope_root], settings, ctx, halo)[0]
         h = height_of(vals[roots.index(plan.slope_root)])
-        return vals, haloed_heights(sample_grid(h[:, None], settings, rows)[..., 0], ring)
+        return vals, haloed_heights(sample_grid(h[:, None], settings, rows)[..., 0], height_of(ring))
     pts = surface_points(np.concatenate([pts["u"], halo["u"]]), np.concatenate([pts["v"], halo["v"]]),
                          context=ctx, side=settings.side, dtype=settings.dtype)
     vals = evaluate_tiled(plan.material, roots, settings, ctx, pts)
