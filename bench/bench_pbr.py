@@ -20,12 +20,17 @@ Where the time goes (2048², CPU s in one warm process, a quiet moment of a
 two-core host): the albedo alone 0.47, of which its walk 0.29 and its PNG
 0.09 (0.05 to bytes) on the writer thread.  The set's five data maps' PNGs
 alone take 0.35 (the 16-bit height 0.15, ORM 0.08, normal 0.06, metallic
-0.04, roughness 0.02) and their conversion to integers 0.09: the albedo's
-whole bake again before anything is evaluated, so to files the CPU ratio
-stays above 2x however little the evaluation adds; only the wall time,
-where the writer thread has a core of its own, can come under it.  The
-height's PNG is written last (its range is known at the end), on the
-calling thread.
+0.04, roughness 0.02) and their conversion to integers 0.09 (about half
+that since linear data is converted in fewer passes): the albedo's whole
+bake again before anything is evaluated, so to files the CPU ratio stays
+above 2x however little the evaluation adds; only the wall time, where the
+writer threads have a core of their own, can come under it.  The height's
+PNG is encoded last (its range is known at the end), on a writer thread of
+its own while the set's writer thread finishes the other files' last bands.
+At zlib level 1 instead of 4 (files.PNG_ZLIB_LEVEL) the five data maps'
+PNGs would encode in about 70% of the CPU, 19% to 43% larger (this
+stone's maps), the same pixels: not done, the files' size being what the
+level was chosen for.
 """
 from __future__ import annotations
 
