@@ -14,7 +14,9 @@ prints the wall and CPU times and their ratios (target <= 2x).  To files the set
 encodes six PNGs instead of one (about 0.2 to 0.7 s a megapixel each on
 one core), which no sharing of the evaluation saves; to memory the ratio is
 the evaluation's.  --repeat takes the best of several runs of each, the
-albedo's and the set's in turns (the same load on a shared machine).
+albedo's and the set's in turns (the same load on a shared machine), and
+with more than one, the median of each turn's ratio, which a loaded
+machine moves less than the ratio of the quickest of each.
 
 Where the time goes (2048², CPU s in one warm process, a quiet moment of a
 two-core host): the albedo alone 0.47, of which its walk 0.29 and its PNG
@@ -36,6 +38,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import sys
 import tempfile
 from pathlib import Path
@@ -62,16 +65,21 @@ FULL = ("albedo", "normal", "height", "roughness", "metallic", "orm")
 
 
 def best_pair(args, out, material) -> tuple:
-    """((wall, CPU) of the albedo alone, (wall, CPU) of the full set): the quickest of --repeat
-    bakes of each, taken in turns (albedo, set, albedo, set...) so both see the same load."""
+    """((wall, CPU) of the albedo alone, (wall, CPU) of the full set, (wall, CPU) the median of
+    each turn's ratio): the quickest of --repeat bakes of each, taken in turns (albedo, set, albedo,
+    set...) so both see the same load.  On a loaded host a quickest bake of one kind may fall on a
+    quiet moment the other's never did; a turn's two bakes see much the same load, so the median of
+    the turns' ratios moves less."""
     # band workers off: every band in the child itself, so its CPU seconds are the whole bake's
     env = {**os.environ, "MATC_BAKE_PROCESSES": "1"}
     runs: dict = {"albedo": [], "full": []}
     for _ in range(args.repeat):
         for name, maps in (("albedo", ("albedo",)), ("full", FULL)):
             runs[name].append(bench_maps.run(maps, args.size, args.samples, out, material=material, env=env))
-    return tuple((min(r["seconds"] for r in runs[n]), min(r["cpu_seconds"] for r in runs[n]))
+    best = tuple((min(r["seconds"] for r in runs[n]), min(r["cpu_seconds"] for r in runs[n]))
                  for n in ("albedo", "full"))
+    turns = list(zip(runs["albedo"], runs["full"]))
+    return (*best, tuple(statistics.median(f[k] / a[k] for a, f in turns) for k in ("seconds", "cpu_seconds")))
 
 
 def main(argv=None) -> int:
@@ -92,9 +100,10 @@ def main(argv=None) -> int:
     print(f"{args.size}x{args.size}, {args.samples} sample(s), numpy engine, "
           f"{args.material or 'the built-in stone'}")
     print(f"  maps: {', '.join(FULL)}; wall (CPU) seconds; CPU says more on a loaded machine")
-    for where, (albedo, full) in times.items():
+    for where, (albedo, full, turns) in times.items():
         print(f"  to {where:<7} albedo alone {albedo[0]:7.2f} s ({albedo[1]:7.2f})   full set {full[0]:7.2f} s "
-              f"({full[1]:7.2f})   ratio {full[0] / albedo[0]:.2f}x ({full[1] / albedo[1]:.2f}x; target <= 2x)")
+              f"({full[1]:7.2f})   ratio {full[0] / albedo[0]:.2f}x ({full[1] / albedo[1]:.2f}x; target <= 2x)"
+              + (f"   turns' median {turns[0]:.2f}x ({turns[1]:.2f}x)" if args.repeat > 1 else ""))
     return 0
 
 
