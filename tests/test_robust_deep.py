@@ -118,8 +118,10 @@ def test_deep_construct_through_every_command(tmp_path, construct, command):
 def test_past_max_nesting_is_e109_at_the_token(tmp_path, construct):
     src = tmp_path / "deeper.mat"
     src.write_text(CONSTRUCTS[construct](MAX_NESTING + 5), encoding="utf-8")
-    runs = [matc(*args) for args in (["lint", "-f", "json", src], ["compile", src, "-o", tmp_path / "o.bin"],
-                                     ["fmt", "--check", src])]
+    commands = [["lint", "-f", "json", src], ["fmt", "--check", src]]      # the loader's parse, and fmt's
+    if construct == "parens":       # compile reads through the loader as lint does: once is enough
+        commands.append(["compile", src, "-o", tmp_path / "o.bin"])
+    runs = [matc(*args) for args in commands]
     for r in runs:
         assert r.returncode == 1, text(r)[-500:]
         assert "E109" in text(r) and "internal error" not in text(r)
@@ -377,7 +379,9 @@ DEEP_COMMANDS = {"compile-json": ["compile", "P", "--target", "json"], "compile-
 def test_deep_nesting_is_handled_or_refused_with_a_diagnostic(case, command, tmp_path):
     if command == "fmt-check" and not case.startswith("mat-"):
         pytest.skip("fmt reads matc source only")
-    if command == "compile-glsl" and case in DEEP_DIAGNOSTIC:
+    if command in ("compile-glsl", "bake", "import") and case in DEEP_DIAGNOSTIC:
+        # one reader and one front end under every command (matc.run): a run
+        # refused there is compile-json's again (~5 CPU s each at 80,000 levels)
         pytest.skip("refused by the front end before any back end: compile-json's run, again")
     path = DEEP_INPUTS[case](tmp_path)
     size = (tmp_path / path).stat().st_size
