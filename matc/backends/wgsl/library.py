@@ -23,6 +23,19 @@ def _int_array(name: str, values) -> str:
     return f"var<private> {name}: array<i32, {len(values)}> = array<i32, {len(values)}>(\n    {body});\n"
 
 
+def _gradient_words() -> str:
+    """The gradients as three words, one an axis, two bits a gradient (its
+    component + 1): matc_gradient reads a component with a shift and a mask
+    where an array would be a load (lavapipe: each indexed table read is a
+    gather, 24 of them in a Perlin noise; the same integers either way)."""
+    assert len(nt.GRADIENTS) == 16 and all(c in (-1, 0, 1) for g in nt.GRADIENTS for c in g)
+    out = ""
+    for axis, name in enumerate("xyz"):
+        word = sum((g[axis] + 1) << (2 * h) for h, g in enumerate(nt.GRADIENTS))
+        out += f"const matc_grad_{name}: u32 = 0x{word:08x}u;\n"
+    return out
+
+
 def noise_tables() -> str:
     """The tables of matc.semantics.noise_tables as WGSL."""
     assert nt.PERIOD == len(nt.PERM) == 256, "the WGSL noise masks with & 255"
@@ -30,7 +43,7 @@ def noise_tables() -> str:
     return ("// Noise tables: matc.semantics.noise_tables (Perlin's improved-noise permutation and "
             "gradients).\n"
             + _int_array("matc_perm", nt.PERM)
-            + _int_array("matc_grad", [c for g in nt.GRADIENTS for c in g])
+            + _gradient_words()
             + f"const matc_period: f32 = {wgsl_literal(float(nt.PERIOD))};\n"
             + _int_array("matc_point_salt", salts)
             + f"const matc_point_jitter_scale: f32 = {wgsl_literal(nt.POINT_JITTER_SCALE)};\n"
