@@ -183,6 +183,35 @@ def test_wgpu_splits_its_work_to_any_limits(compiled_file, monkeypatch, samples)
     assert np.array_equal(bits(got), bits(bake_array(m, s)))
 
 
+@pytest.mark.parametrize("tiny", [False, True])
+def test_wgpu_bands_asked_in_any_order_keep_their_bits(compiled_file, monkeypatch, tiny):
+    """The compute bands queue the next tile before reading one back (after a
+    band's last, the next band's first, into the other of two targets): bands
+    asked out of that order, twice, overlapping, or in tiles of several sizes
+    (tiny limits) still give numpy's bits."""
+    require_wgpu()
+    import random
+    from matc.engines import wgpu_device
+    from matc.engines.wgpu_compute import ComputeBands
+    if tiny:
+        monkeypatch.setattr(wgpu_device, "wgpu_limits",
+                            lambda: wgpu_device.WgpuLimits(texture=16, groups=3, storage=2048, buffer=4096))
+    m = compiled_file(MARBLE)
+    s = BakeSettings(width=53, height=37)
+    want = bits(bake_array(m, s))
+    bands = ComputeBands(m, dataclasses.replace(s, engine="wgpu"), BakeContext())
+    rng = random.Random(23)
+    try:
+        for _ in range(40):
+            y0 = rng.randrange(37)
+            y1 = rng.randrange(y0 + 1, 38)
+            for a, b in ((y0, y1), (y1, min(37, 2 * y1 - y0)), (y0, y1)):    # the band, the one it queued, again
+                if a < b:
+                    assert np.array_equal(bits(bands((a, b))), want[a:b]), (tiny, a, b)
+    finally:
+        bands.close()
+
+
 def test_a_bitmap_past_the_texture_limit_is_an_error_not_garbage(monkeypatch, tmp_path):
     require_wgpu()
     import OpenImageIO as oiio

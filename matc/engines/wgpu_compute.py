@@ -20,7 +20,8 @@ from matc.engines.shader_inputs import irradiance, scene_texture, surface_record
 from matc.engines.wgpu_device import (WgpuFailure, WgpuUnavailable, adapter_description, adapter_type, guarded,
                                       image_tiles, points_chunk, wgpu_device, wgpu_refusal)
 
-#: Points per band of a bake: one dispatch and one read-back each (4 MiB of rgba32float).
+#: Points per band of a bake: one dispatch and one read-back each (4 MiB of
+#: rgba32float, in cache while it is copied; the next band is baked meanwhile).
 WGPU_BAND_POINTS = 1 << 18
 
 
@@ -145,9 +146,15 @@ class _Bound:
         self.scene = guarded("to bind the scene", dev.create_bind_group, layout=self.layouts[0],
                              entries=scene_entries)
 
-    def dispatch(self, form_entries, groups: tuple, doing: str):
+    def form_group(self, form_entries, doing: str):
+        return guarded(doing, wgpu_device().create_bind_group, layout=self.layouts[1], entries=form_entries)
+
+    def dispatch(self, form_entries, groups: tuple, doing: str, then=None):
+        """One dispatch, and ``then(encoder)``'s commands after it in the same
+        submission (a read-back's copy); ``form_entries``: group 1's entries,
+        or a bind group made of them (form_group)."""
         dev = wgpu_device()
-        group = guarded(doing, dev.create_bind_group, layout=self.layouts[1], entries=form_entries)
+        group = form_entries if not isinstance(form_entries, list) else self.form_group(form_entries, doing)
         enc = dev.create_command_encoder()
         cp = enc.begin_compute_pass()
         cp.set_pipeline(self.pipeline)
@@ -155,6 +162,8 @@ class _Bound:
         cp.set_bind_group(1, group)
         cp.dispatch_workgroups(*groups)
         cp.end()
+        if then is not None:
+            then(enc)
         guarded(doing, dev.queue.submit, [enc.finish()])
 
     def close(self):
@@ -241,11 +250,60 @@ def evaluate_wgpu(material, output: str = "color", side: str = "front", *, point
         shader.close()
 
 
+class _Target:
+    """A w x h tile's image, bake uniform, bind group and read-back buffer,
+    made once a bake and reused: a fresh read-back buffer a tile (as
+    queue.read_texture makes) cost its mapping again."""
+
+    def __init__(self, bound, bake_size: int, w: int, h: int):
+        import wgpu
+
+        self.w, self.h = w, h
+        self.image = guarded(f"to make a {w}x{h} image", wgpu_device().create_texture, size=(w, h, 1),
+                             format="rgba32float", usage=wgpu.TextureUsage.STORAGE_BINDING | wgpu.TextureUsage.COPY_SRC)
+        self.uniform = _buffer(bake_size, "UNIFORM", "COPY_DST")
+        self.pitch = -(-w * 16 // 256) * 256         # a copy's rows are 256-byte aligned
+        self.back = _buffer(self.pitch * h, "MAP_READ", "COPY_DST")
+        self.group = bound.form_group([{"binding": 0, "resource": self.image.create_view()},
+                                       {"binding": 1, "resource": {"buffer": self.uniform}}],
+                                      f"to bind a {w}x{h} image")
+
+    def submit(self, bound, bake: bytes, at: tuple, local: tuple):
+        """Queue the tile at ``at`` (its dispatch and its copy to the read-back buffer); returns at once."""
+        wgpu_device().queue.write_buffer(self.uniform, 0, bake)
+        (w, h), (lx, ly) = (self.w, self.h), local
+        copy = (lambda enc: enc.copy_texture_to_buffer(
+            {"texture": self.image}, {"buffer": self.back, "bytes_per_row": self.pitch, "rows_per_image": h},
+            (w, h, 1)))
+        bound.dispatch(self.group, (-(-w // lx), -(-h // ly), 1), f"to bake a {w}x{h} tile at {at}", copy)
+
+    def read_into(self, out):
+        """Wait for the tile and copy its rgb into ``out`` straight from the mapped read-back."""
+        import numpy as np
+
+        w, h, size = self.w, self.h, self.pitch * self.h
+        guarded(f"to read back a {w}x{h} tile", self.back.map_sync, "READ", 0, size)
+        try:
+            mapped = np.frombuffer(self.back.read_mapped(0, size, copy=False), dtype=np.float32)
+            out[...] = mapped.reshape(h, self.pitch // 4)[:, :w * 4].reshape(h, w, 4)[..., :3]
+        finally:
+            self.back.unmap()
+
+    def destroy(self):
+        for r in (self.image, self.uniform, self.back):
+            r.destroy()
+
+
 class ComputeBands:
     """One bake through the ``compute`` form, compiled once and dispatched tile
     by tile: each tile's image is the pixels [origin, origin + its size) of
     the whole plane (the form's own uniform says which), so tiles of any size
-    give the pixels of one dispatch over the plane, and memory stays bounded."""
+    give the pixels of one dispatch over the plane, and memory stays bounded.
+
+    The device works while this process copies: before a tile is read back,
+    the next one is queued (the next band's first, after a band's last: bands
+    come in order, each as high as the one before), into the other of two
+    targets of its size.  A band asked for out of that order is baked anew."""
 
     def __init__(self, material, settings, context, timings=None):
         import wgpu
@@ -262,9 +320,10 @@ class ComputeBands:
         self.bound = _Bound(res, form, material, context, timings)
         self.bake = info["bake"]
         self.local = tuple(info["local_size"][:2])
-        self.uniform = _buffer(self.bake["size"], "UNIFORM", "COPY_DST")
         self.width, self.height = settings.width, settings.height
-        self.images: dict = {}          # tile (width, height) -> storage texture
+        self.targets: dict = {}         # (tile width, height, 0 or 1) -> _Target
+        self.queued: list = []          # (tile, target) submitted and not read yet, oldest first
+        self.turn = 0
         self.description = f"compute form, {adapter_description()}"
 
     def _bake_bytes(self, origin, whole) -> bytes:
@@ -276,39 +335,49 @@ class ComputeBands:
             buf[m["offset"]:m["offset"] + len(raw)] = raw
         return bytes(buf)
 
+    def _tiles(self, y0: int, y1: int) -> list:
+        """(x0, y0, w, h) of the tiles of rows [y0, y1), in the plane's pixels."""
+        return [(x0, y0 + t0, x1 - x0, t1 - t0) for x0, t0, x1, t1 in image_tiles(self.width, y1 - y0, self.local)]
+
     def __call__(self, rows):
         import numpy as np
 
         y0, y1 = rows
         out = np.empty((y1 - y0, self.width, 3), dtype=np.float32)
-        for x0, t0, x1, t1 in image_tiles(self.width, y1 - y0, self.local):
-            out[t0:t1, x0:x1] = self.tile(x0, y0 + t0, x1 - x0, t1 - t0)
+        tiles = self._tiles(y0, y1)
+        after = self._tiles(y1, min(self.height, 2 * y1 - y0))[:1]     # the next band's first
+        for k, tile in enumerate(tiles):
+            target = self._queued(tile)
+            for ahead in (tiles + after)[k + 1:k + 2]:
+                self._submit(ahead, reading=target)
+            x0, ty, w, h = tile
+            target.read_into(out[ty - y0:ty - y0 + h, x0:x0 + w])
         return out
 
-    def tile(self, x0: int, y0: int, w: int, h: int):
-        import numpy as np
-        import wgpu
+    def _queued(self, tile):
+        """The target that holds ``tile`` (queued before, or now), taken off the queue."""
+        if not any(t == tile for t, _ in self.queued):
+            self._submit(tile)
+        return self.queued.pop(next(k for k, (t, _) in enumerate(self.queued) if t == tile))[1]
 
-        dev = wgpu_device()
-        img = self.images.get((w, h))
-        if img is None:
-            img = self.images[(w, h)] = guarded(
-                f"to make a {w}x{h} image", dev.create_texture, size=(w, h, 1), format="rgba32float",
-                usage=wgpu.TextureUsage.STORAGE_BINDING | wgpu.TextureUsage.COPY_SRC)
-        dev.queue.write_buffer(self.uniform, 0, self._bake_bytes((x0, y0), (self.width, self.height)))
-        lx, ly = self.local
-        entries = [{"binding": 0, "resource": img.create_view()},
-                   {"binding": 1, "resource": {"buffer": self.uniform}}]
-        self.bound.dispatch(entries, (-(-w // lx), -(-h // ly), 1), f"to bake a {w}x{h} tile at ({x0}, {y0})")
-        data = guarded(f"to read back a {w}x{h} tile", dev.queue.read_texture, {"texture": img},
-                       {"bytes_per_row": w * 16, "rows_per_image": h}, (w, h, 1))
-        return np.frombuffer(data, dtype=np.float32).reshape(h, w, 4)[..., :3]
+    def _submit(self, tile, reading=None):
+        """Queue ``tile`` into a target of its size other than the last one
+        queued (it may not be read yet) and other than ``reading`` (about to be)."""
+        x0, y0, w, h = tile
+        self.turn = 1 - self.turn
+        if reading is not None and self.targets.get((w, h, self.turn)) is reading:
+            self.turn = 1 - self.turn
+        key = (w, h, self.turn)
+        if key not in self.targets:
+            self.targets[key] = _Target(self.bound, self.bake["size"], w, h)
+        target = self.targets[key]
+        self.queued = [(t, q) for t, q in self.queued if q is not target] + [(tile, target)]   # its old tile is gone
+        target.submit(self.bound, self._bake_bytes((x0, y0), (self.width, self.height)), (x0, y0), self.local)
 
     def close(self):
-        for t in self.images.values():
+        for t in self.targets.values():
             t.destroy()
-        self.images = {}
-        self.uniform.destroy()
+        self.targets, self.queued = {}, []
         self.bound.close()
 
 
