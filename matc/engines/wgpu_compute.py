@@ -285,7 +285,9 @@ class _Target:
         guarded(f"to read back a {w}x{h} tile", self.back.map_sync, "READ", 0, size)
         try:
             mapped = np.frombuffer(self.back.read_mapped(0, size, copy=False), dtype=np.float32)
-            out[...] = mapped.reshape(h, self.pitch // 4)[:, :w * 4].reshape(h, w, 4)[..., :3]
+            rgba = mapped.reshape(h, self.pitch // 4)[:, :w * 4].reshape(h, w, 4)
+            for k in range(3):      # a channel at a time: numpy's copy of [..., :3] at once took 3x as long
+                out[..., k] = rgba[..., k]
         finally:
             self.back.unmap()
 
