@@ -19,11 +19,11 @@ REFERENCE = "numpy"
 #: auto takes the first of these that can bake the settings (gl: the GLSL
 #: compute form on a GL driver; wgpu: the WGSL one on a WebGPU adapter, where
 #: there is no GL (macOS, Windows), but not on a CPU adapter; numpy everywhere).
-#: Measured here (2 cores, loaded), 2048² of bench/materials/noise_ramp_light.mat
-#: (bench/bench_wgpu.py): gl on llvmpipe 2.8 s, wgpu on lavapipe (a CPU Vulkan
-#: driver) 4.2 s, numpy in one process 5.7 s; numpy's band workers use both
-#: cores and come near wgpu's time, and opening lavapipe costs a fresh process
-#: 1.2 s more, so a CPU adapter is passed over (wgpu_compute's auto_skip).
+#: Measured here (2 cores, loaded), 2048² of bench/materials/noise_ramp_light.mat,
+#: CPU time (wall times swing with the load): gl on llvmpipe 0.47 s, wgpu on
+#: lavapipe (a CPU Vulkan driver) 0.58 s, numpy in one process 0.63 s; opening
+#: lavapipe costs a fresh process 0.9 s CPU more, so a CPU adapter is passed
+#: over (wgpu_compute's auto_skip).
 AUTO_ORDER = ("gl", "wgpu", REFERENCE)
 
 def plugin_names() -> list[str]:

@@ -458,7 +458,7 @@ def wgpu_bake_engine(material, settings, context, rows):
 
 def _auto_skip(settings) -> Optional[str]:
     """A CPU adapter (lavapipe) gains nothing on numpy's band workers and costs
-    a fresh process 1.2 s to open (matc.engines.registry.AUTO_ORDER): auto takes numpy."""
+    a fresh process 0.9 s CPU to open (matc.engines.registry.AUTO_ORDER): auto takes numpy."""
     if adapter_type() == "CPU":
         return f"a CPU adapter ({adapter_description()}) is no faster than numpy"
     return None
