@@ -137,19 +137,16 @@ def _image_irradiance(interface: dict, material, context) -> dict:
     return {"matc_env_irradiance": irradiance(material, context, __import__("numpy").float32)}
 
 
-def points_resources(interface: dict, records, context=None, material=None) -> tuple[dict, bytes]:
-    """({(set, binding): (buffer kind, bytes or a size)}, push constants) of
-    matc's own points-form SPIR-V, as the interface lays them out; each
-    sampled image ("texture", its RGBA texels) as the wgpu engine fills it
-    from ``context`` (a 1x1 blank where the context uses no image environment),
-    and an image environment's irradiance, ``material``'s as the engine has it;
-    matc_exact's zero (interface["vulkan"]["exact_zero"]) a buffer of zeros."""
-    import struct
+def scene_resources(interface: dict, context=None, material=None) -> dict:
+    """{(set, binding): (kind, bytes)} of a form's scene, as the interface lays
+    them out: the scene block; each sampled image ("texture", its RGBA texels)
+    as the wgpu engine fills it from ``context`` (a 1x1 blank where the context
+    uses no image environment), and an image environment's irradiance,
+    ``material``'s as the engine has it; matc_exact's zero
+    (interface["vulkan"]["exact_zero"]) a buffer of zeros."""
     import numpy as np
     from matc.engines.shader_inputs import scene_texture
-    n = records.shape[0]
-    res = {(1, 0): ("read-only-storage", np.ascontiguousarray(records, np.float32).tobytes()),
-           (1, 1): ("storage", n * 12)}
+    res = {}
     if interface["vulkan"]["scene_block"]:
         res[(0, 0)] = ("uniform", scene_block_bytes(interface, _image_irradiance(interface, material, context)))
     for image in interface["vulkan"]["samplers"]:
@@ -157,6 +154,18 @@ def points_resources(interface: dict, records, context=None, material=None) -> t
         res[(image["set"], image["binding"])] = ("texture", got[0] if got else np.zeros((1, 1, 4), np.float32))
     exact = interface["vulkan"]["exact_zero"]      # matc_exact's zero: 0, as every engine binds it
     res[(exact["set"], exact["binding"])] = ("read-only-storage", bytes(max(16, exact["size"])))
+    return res
+
+
+def points_resources(interface: dict, records, context=None, material=None) -> tuple[dict, bytes]:
+    """({(set, binding): (buffer kind, bytes or a size)}, push constants) of
+    matc's own points-form SPIR-V: its scene (scene_resources), the records
+    and the values set 1, the count pushed."""
+    import struct
+    import numpy as np
+    n = records.shape[0]
+    res = {(1, 0): ("read-only-storage", np.ascontiguousarray(records, np.float32).tobytes()),
+           (1, 1): ("storage", n * 12), **scene_resources(interface, context, material)}
     pushed = interface["points"]["push_constants"]["size"]
     return res, struct.pack("<I", n).ljust(pushed, b"\0")
 
@@ -170,22 +179,28 @@ def run_points_spirv(device, spv: bytes, interface: dict, records, context=None,
     return run_compute(device, spv, resources, pushed, records.shape[0], interface["points"]["local_size"][0])
 
 
-def run_compute(device, spv: bytes, resources: dict, pushed: bytes, n: int, local: int):
-    """Dispatch ``spv``'s main over ``n`` points, ``local`` a work group, with
-    ``resources`` ({(set, binding): (kind, bytes or a size)}; the one "storage"
-    buffer is read back as (n, 3) float32) and ``pushed`` as push constants."""
-    import numpy as np
+def _bound(device, resources: dict):
+    """(bind group layouts, their entries, the one output) of ``resources``
+    ({(set, binding): (kind, bytes or a size)}: "texture", RGBA texels, a
+    sampled image; "storage-image", (width, height), the output image; a
+    buffer kind with bytes, or with a size for the output buffer)."""
     import wgpu
     usage, stage = wgpu.BufferUsage, wgpu.ShaderStage.COMPUTE
     kinds = {"uniform": usage.UNIFORM, "read-only-storage": usage.STORAGE, "storage": usage.STORAGE | usage.COPY_SRC}
-    module = device.create_shader_module(code=spv)
     sets = max(k[0] for k in resources) + 1
     layouts, entries, out = [[] for _ in range(sets)], [[] for _ in range(sets)], None
     for (group, binding), (kind, data) in sorted(resources.items()):
-        if kind == "texture":
-            layouts[group].append({"binding": binding, "visibility": stage,
-                                   "texture": {"sample_type": "unfilterable-float", "view_dimension": "2d"}})
-            entries[group].append({"binding": binding, "resource": _texture(device, data).create_view()})
+        if kind in ("texture", "storage-image"):
+            if kind == "texture":
+                layout, tex = {"texture": {"sample_type": "unfilterable-float", "view_dimension": "2d"}}, \
+                    _texture(device, data)
+            else:
+                layout = {"storage_texture": {"access": "write-only", "format": "rgba32float",
+                                              "view_dimension": "2d"}}
+                tex = out = device.create_texture(size=(*data, 1), format="rgba32float",
+                                                  usage=wgpu.TextureUsage.STORAGE_BINDING | wgpu.TextureUsage.COPY_SRC)
+            layouts[group].append({"binding": binding, "visibility": stage, **layout})
+            entries[group].append({"binding": binding, "resource": tex.create_view()})
             continue
         if isinstance(data, int):
             buf = out = device.create_buffer(size=max(16, data), usage=kinds[kind])
@@ -193,10 +208,15 @@ def run_compute(device, spv: bytes, resources: dict, pushed: bytes, n: int, loca
             buf = device.create_buffer_with_data(data=data, usage=kinds[kind])
         layouts[group].append({"binding": binding, "visibility": stage, "buffer": {"type": kind}})
         entries[group].append({"binding": binding, "resource": {"buffer": buf}})
-    bgls = [device.create_bind_group_layout(entries=e) for e in layouts]
+    return [device.create_bind_group_layout(entries=e) for e in layouts], entries, out
+
+
+def _dispatch(device, spv: bytes, resources: dict, pushed: bytes, groups: tuple):
+    """``spv``'s main dispatched over ``groups`` work groups; its output (buffer or image)."""
+    bgls, entries, out = _bound(device, resources)
     pipeline = device.create_compute_pipeline(
         layout=device.create_pipeline_layout(bind_group_layouts=bgls, immediate_size=len(pushed)),
-        compute={"module": module, "entry_point": "main"})
+        compute={"module": device.create_shader_module(code=spv), "entry_point": "main"})
     enc = device.create_command_encoder()
     cp = enc.begin_compute_pass()
     cp.set_pipeline(pipeline)
@@ -204,10 +224,40 @@ def run_compute(device, spv: bytes, resources: dict, pushed: bytes, n: int, loca
         cp.set_bind_group(k, device.create_bind_group(layout=bgl, entries=e))
     if pushed:
         cp.set_immediates(0, pushed, 0, len(pushed))
-    cp.dispatch_workgroups(-(-n // local))
+    cp.dispatch_workgroups(*groups)
     cp.end()
     device.queue.submit([enc.finish()])
+    return out
+
+
+def run_compute(device, spv: bytes, resources: dict, pushed: bytes, n: int, local: int):
+    """Dispatch ``spv``'s main over ``n`` points, ``local`` a work group, with
+    ``resources`` ({(set, binding): (kind, bytes or a size)}; the one "storage"
+    buffer is read back as (n, 3) float32) and ``pushed`` as push constants."""
+    import numpy as np
+    out = _dispatch(device, spv, resources, pushed, (-(-n // local), 1, 1))
     return np.frombuffer(device.queue.read_buffer(out), np.float32)[:n * 3].reshape(n, 3)
+
+
+def run_image_spirv(device, spv: bytes, interface: dict, width: int, height: int, context=None, material=None):
+    """The compute form's SPIR-V on ``device``: the (height, width, 3) float32
+    image it bakes (row 0 the top), bound as the interface says (the image set
+    1 binding 0; the scene block, images and matc_exact's zero as for the
+    points form; the bake's normal, eye and view pushed at their offsets)."""
+    import struct
+    import numpy as np
+    resources = scene_resources(interface, context, material)
+    info = interface["compute"]
+    resources[(1, info["image"]["binding"])] = ("storage-image", (width, height))
+    push = bytearray(info["push_constants"]["size"])
+    values = {u["name"]: u["value"] for u in info["uniforms"]}
+    for m in info["push_constants"]["members"]:
+        struct.pack_into(f"<{len(values[m['name']])}f", push, m["offset"], *values[m["name"]])
+    lx, ly = info["local_size"][:2]
+    img = _dispatch(device, spv, resources, bytes(push), (-(-width // lx), -(-height // ly), 1))
+    data = device.queue.read_texture({"texture": img}, {"bytes_per_row": width * 16, "rows_per_image": height},
+                                     (width, height, 1))
+    return np.frombuffer(data, np.float32).reshape(height, width, 4)[..., :3].copy()
 
 
 def _texture(device, pixels):

@@ -461,6 +461,51 @@ def test_spirv_on_wgpu_agrees_with_the_evaluator_for_every_stdlib_material(path,
             _agree_bits(got, m, label, side, pts, ctx, f"{path.stem} {ctxname} {what}")
 
 
+@pytest.mark.parametrize("name", WGPU_STDLIB[2:])
+def test_spirv_compute_form_on_wgpu_bakes_the_float32_evaluators_bits(name):
+    """The compute form's SPIR-V (matc's image at set 1 binding 0, the bake's
+    normal, eye and view pushed, matc_exact's zero bound as 0) dispatched
+    through wgpu over a 37x23 image, on lavapipe here: the float32
+    evaluator's bits at every pixel of the bake plane (row 0 the top), so
+    the form's exactness pins hold on a driver, not only in glslang."""
+    import numpy as np
+    from shader_support import run_image_spirv, wgpu_device
+    from matc.engines.evaluate import evaluate, plane_points
+    need("glslangValidator", "spirv-val")
+    device = wgpu_device()
+    program = _program(ROOT / "matc" / "data" / "stdlib_materials" / f"{name}.mat")
+    (m,) = program.materials
+    res = emit_shader(program, "spirv", glsl_form="compute")
+    got = run_image_spirv(device, res.output, res.interface, 37, 23, BakeContext(), m)
+    ref = evaluate(m, "color", "front", points=plane_points(37, 23), context=BakeContext(),
+                   dtype=np.float32).reshape(23, 37, 3)
+    same = _same_bits(got, ref)
+    assert same.all(), (np.argwhere(~same)[:5].tolist(), got[~same][:5], ref[~same][:5])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
+def test_spirv_compute_form_on_wgpu_agrees_with_the_evaluator_for_every_stdlib_material(path, images):
+    """Every stdlib material's compute-form SPIR-V through wgpu, its bitmaps
+    bound as sampled images, with and without a sky and lights: the 37x23
+    bake plane's values as the points form's are (_agree_bits: the
+    evaluator's bits wherever GL has them)."""
+    from shader_support import run_image_spirv, wgpu_device
+    from test_glsl_gl import CONTEXTS, _context_for, _sides
+    from matc.engines.evaluate import plane_points
+    need("glslangValidator", "spirv-val")
+    device = wgpu_device()
+    program = _program(path)
+    for ctxname in ("default", "sky+point"):
+        ctx = _context_for(program, images, **CONTEXTS[ctxname])
+        m, label, side = next(_sides(program))
+        res = emit_shader(program, "spirv", glsl_form="compute", material=m.name, output=label, side=side,
+                          context=ctx)
+        got = run_image_spirv(device, res.output, res.interface, 37, 23, ctx, m).reshape(-1, 3)
+        _agree_bits(got, m, label, side, plane_points(37, 23, context=ctx, side=side), ctx,
+                    f"{path.stem} {ctxname} compute form")
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", WGPU_STDLIB[2:])
 def test_hlsl_compiled_back_runs_on_wgpu_with_the_same_bits(name):
