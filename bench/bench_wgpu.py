@@ -10,7 +10,9 @@ processes falls on all of them alike: bake_array of the material at
 size x size with engine wgpu (WGSL compute form, tile by tile; lavapipe on a
 CPU), gl (GLSL compute form; llvmpipe) and numpy (one process), each after
 one warm-up bake (shader compiled, device made), and the ratios wgpu / gl
-(the issue's target: <= 1.0) and wgpu / numpy.  Then emit_wgsl's time for
+(the issue's target: <= 1.0) and wgpu / numpy, of wall and of CPU time
+(this process's, the drivers' threads included: on a loaded machine the
+CPU ratio says more).  Then emit_wgsl's time for
 every stdlib material (the functions form, the literal memo emptied
 first, as in a fresh ``matc compile``; CPU time, so that other processes'
 load does not count; target <= 20 ms each), best of --repeat.
@@ -43,17 +45,21 @@ def _engines(material, size: int) -> dict:
     return out
 
 
-def _bake_times(material, size: int, repeat: int) -> dict:
+def _bake_times(material, size: int, repeat: int) -> tuple[dict, dict]:
+    """(best wall seconds, best CPU seconds) by engine; CPU time is this
+    process's, the drivers' threads (lavapipe, llvmpipe) and numpy's included."""
     engines = _engines(material, size)
     for fn in engines.values():         # warm-up: device, context, shader
         fn()
     best = {name: float("inf") for name in engines}
+    cpu = dict(best)
     for _ in range(repeat):
         for name, fn in engines.items():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             fn()
             best[name] = min(best[name], time.perf_counter() - t0)
-    return best
+            cpu[name] = min(cpu[name], time.process_time() - c0)
+    return best, cpu
 
 
 def _generation_times(repeat: int) -> list[tuple[str, float]]:
@@ -91,13 +97,13 @@ def main() -> int:
     print(f"wgpu adapter: {adapter_description() if wgpu_refusal() is None else wgpu_refusal()}")
     print(f"GL renderer:  {gl_available()[1]}")
     print(f"{Path(args.material).name} at {args.size}x{args.size}, best of {args.repeat}:")
-    best = _bake_times(material, args.size, args.repeat)
+    best, cpu = _bake_times(material, args.size, args.repeat)
     for name, t in best.items():
-        print(f"  {name:6} {t:8.3f} s")
-    if "wgpu" in best and "gl" in best:
-        print(f"  wgpu / gl    = {best['wgpu'] / best['gl']:.2f} (target <= 1.0)")
-    if "wgpu" in best:
-        print(f"  wgpu / numpy = {best['wgpu'] / best['numpy']:.2f}")
+        print(f"  {name:6} {t:8.3f} s   cpu {cpu[name]:8.3f} s")
+    for other, target in (("gl", " (target <= 1.0)"), ("numpy", "")):
+        if "wgpu" in best and other in best:
+            print(f"  wgpu / {other:5} = {best['wgpu'] / best[other]:.2f} wall, {cpu['wgpu'] / cpu[other]:.2f} CPU"
+                  f"{target}")
     gen = _generation_times(args.repeat)
     print("WGSL generation (functions form), CPU time, best of", args.repeat)
     for name, t in gen:
