@@ -43,7 +43,8 @@ from matc.ir.fragments import Span
 from matc.limits import MAX_NESTING
 from matc.frontend import ast as A
 from matc.frontend.ast import ERROR_NAME
-from matc.frontend.fast_parse import Unclean, forget, parse_clean
+from matc.frontend.fast_build import parse_clean
+from matc.frontend.fast_parse import Unclean, forget
 from matc.srgb import hex_to_linear
 
 GRAMMAR_NAME = "matc.lark"
@@ -213,19 +214,24 @@ class _Nesting:
     def start(self, text: str = ""):     # text: what is parsed (no ramp points told apart without)
         self.active, self.open, self.minus, self.prev, self.text = True, [], 0, None, text
 
-    def _starts_point(self, prev, tok) -> bool:
-        """Whether the '(' ``tok``, directly in a ramp block, opens the next
+    def starts_point_at(self, text: str, prev_type, prev_end: int, at: int) -> bool:
+        """Whether the '(' at ``at``, directly in a ramp block, opens the next
         point's position: it follows ``: NAME`` and white space (a point's
         colour is that name), and what it opens is followed by ':'.  So
-        ``0: rgb (1, 0, 0)`` still calls rgb."""
-        text, at = self.text, tok.start_pos
-        if prev is None or prev.type != "COLON" or not _NAME_THEN_SPACE.fullmatch(text, prev.end_pos, at):
+        ``0: rgb (1, 0, 0)`` still calls rgb.  ``prev_type``, ``prev_end``:
+        the previous token watched (matc.frontend.fast_build asks too)."""
+        if prev_type != "COLON" or not _NAME_THEN_SPACE.fullmatch(text, prev_end, at):
             return False
         end = _after_closing(text, at)
         if end is None:
             return False
         end = self._BLANK.match(text, end).end()
         return text[end:end + 1] == ":"
+
+    def blank_between(self, text: str, start: int, end: int) -> bool:
+        """Whether only white space and comments lie between ``start`` and
+        ``end``: a brace there after a call's ')' opens its ramp block."""
+        return self._BLANK.fullmatch(text, start, end) is not None
 
     def watch(self, tok):
         # Lark calls this for every terminal of _WATCHED but NAME and the
@@ -234,7 +240,8 @@ class _Nesting:
         if not self.active:
             return tok
         t, prev = tok.type, self.prev
-        if t == "LPAR" and self.open and self.open[-1] == self.RAMP and self._starts_point(prev, tok):
+        if t == "LPAR" and self.open and self.open[-1] == self.RAMP and prev is not None and \
+                self.starts_point_at(self.text, prev.type, prev.end_pos, tok.start_pos):
             tok = Token.new_borrow_pos("PAREN_AFTER_SPACE", tok.value, tok)
         self.prev = tok
         if t == "MINUS":
@@ -243,7 +250,7 @@ class _Nesting:
             self.minus = 0
             if t in self.OPEN:
                 ramp = t == "LBRACE" and prev is not None and prev.type == "RPAR" and \
-                    self._BLANK.fullmatch(self.text, prev.end_pos, tok.start_pos) is not None
+                    self.blank_between(self.text, prev.end_pos, tok.start_pos)
                 self.open.append(self.RAMP if ramp else t)
             elif t in self.CLOSE and self.open:
                 self.open.pop()
@@ -324,11 +331,13 @@ class _Parser:
         self.nesting = _Nesting()
         self.comments: list = []
         self.lines = type("_Lines", (_Lines,), {})
+        self.fast = None            # what matc.frontend.fast_build reads of self.lark, once
         comments = self.comments
 
         def keep_comment(tok):      # a closure, not a bound method: no cycle through self
             comments.append(tok)
             return tok
+        self.keep_comment = keep_comment
         kw = dict(transformer=self.builder, propagate_positions=False, _plugins={"LexerThread": self.lines},
                   lexer_callbacks={"COMMENT": keep_comment, **{t: self.nesting.watch for t in _WATCHED}})
         text = grammar_path().read_text(encoding="utf-8")
@@ -651,25 +660,24 @@ def parse(text: str, file: str = "<input>", first_line: int = 1) -> tuple[Option
     Re-entrant and thread-safe: every parse has a _Parser of its own."""
     diags: list[Diagnostic] = []
     with _in_use() as p:
-        items = _items(p, text, file, first_line, diags)
-        if items is None:
-            return None, sorted(diags, key=lambda d: (d.span.line, d.span.col))
-        comments = [A.Comment(str(tok), Span(file, tok.line, tok.column, tok.line, tok.column + len(tok)))
-                    for tok in p.comments]
+        try:
+            items, comments = parse_clean(p, text, file, first_line)
+        except Unclean:     # a syntax error, or E109: Lark parses it, with the recovery
+            items = _items(p, text, file, first_line, diags)
+            if items is None:
+                return None, sorted(diags, key=lambda d: (d.span.line, d.span.col))
+            comments = [A.Comment(str(tok), Span(file, tok.line, tok.column, tok.line, tok.column + len(tok)))
+                        for tok in p.comments]
     return A.Module(file, items or [], comments), sorted(diags, key=lambda d: (d.span.line, d.span.col))
 
 
 def _items(p: _Parser, text: str, file: str, first_line: int, diags: list) -> Optional[list]:
-    """The declarations of ``text`` parsed with ``p`` (its comments left in
+    """The declarations of ``text`` parsed by Lark with ``p`` (its comments left in
     ``p.comments``), the syntax errors in ``diags``; None when nothing could
     be recovered."""
     p.start(text, file, first_line)
     try:
-        try:
-            return parse_clean(p.lark, text, first_line)
-        except Unclean:     # a syntax error, or E109: Lark parses again, with the recovery
-            p.start(text, file, first_line)
-            return p.lark.parse(text, on_error=_Recovery(text, file, diags, first_line))
+        return p.lark.parse(text, on_error=_Recovery(text, file, diags, first_line))
     except _TooDeep as e:
         diags.append(diag("E109", f"nested more than {MAX_NESTING} levels deep (brackets and minus signs)",
                           _tok_span(file, e.tok, text, first_line)))

@@ -1,0 +1,426 @@
+"""The syntax tree of a text without a syntax error, built in one tight loop.
+
+matc.frontend.fast_parse runs Lark's LALR table with Lark's tokens and
+Lark's tree callbacks; this module runs the same table with the same
+terminals (the lexer's one compiled regular expression, its keywords, its
+line and column counting) but builds matc.frontend.ast nodes directly: a
+token is a plain tuple, not a lark Token; a reduction filters its children
+by the plan Lark's own tree builder holds for that rule (which children it
+keeps, which it splices in, where it puts a placeholder None) and calls the
+node's builder here, which mirrors matc.frontend.parser._Build field for
+field.  The grammar stays the one definition of the language: the table,
+the terminals, the keywords and each rule's plan are read from the Lark
+object, and a parser whose shape this loop does not know (a callback it
+cannot read) is never run here.
+
+The lexer callbacks matc.frontend.parser gives Lark are mirrored too: the
+comments are kept, and the nesting watch (_Nesting.watch: E109's depth, a
+ramp point's PAREN_AFTER_SPACE) runs on exactly the tokens Lark runs it on.
+A text this loop does not parse the way Lark would (a character no
+terminal takes, a token the table has no action for, E109) raises Unclean,
+and the caller parses it with Lark and its error recovery, from the start.
+tests/test_incremental.py checks that both give the same tree, comments
+and diagnostics.
+"""
+from __future__ import annotations
+
+from functools import partial
+
+from lark import Token
+from lark.lexer import CallChain, UnlessCallback
+from lark.parse_tree_builder import ChildFilterLALR, ChildFilterLALR_NoPlaceholders, ExpandSingleChild
+from lark.parsers.lalr_analysis import Shift
+
+from matc.diagnostics import new_span
+from matc.frontend import ast as A
+from matc.frontend.fast_parse import Unclean
+from matc.limits import MAX_NESTING
+from matc.srgb import hex_to_linear
+
+# What the lexer does with a token of each type: these four, or a keyword
+# table (a NAME that may be a keyword, watched or not by its final type).
+_SKIP, _COMMENT, _PLAIN, _WATCHED = range(4)
+_RAMP = "ramp"                  # as _Nesting.RAMP: an open brace right after ')'
+_OPEN = frozenset({"LPAR", "LSQB", "LBRACE"})
+_CLOSE = frozenset({"RPAR", "RSQB", "RBRACE"})
+
+
+class _Inline(list):
+    """The children of an inlined rule (``_args``, a ``*`` repetition), which
+    the rule holding it splices into its own, as Lark's tree builder does
+    with the Tree it makes for one."""
+
+    __slots__ = ()
+
+
+class _Ramp(tuple):
+    """What ramp_block gives call: (the points, the closing brace)."""
+
+    __slots__ = ()
+
+
+def parse_clean(p, text: str, file: str, first_line: int = 1):
+    """(the declarations, the comments) of ``text`` as matc.frontend.parser
+    builds them with the Lark parser of ``p`` (a _Parser), lines counted
+    from ``first_line``; raises Unclean where Lark must parse it."""
+    c = p.fast
+    if c is None:
+        c = p.fast = _compile(p) or False
+    if c is False:
+        raise Unclean()
+    comments: list = []
+    try:
+        return _run(c, _tokens(c, p.nesting, text, file, first_line, comments), file), comments
+    except Unclean:
+        raise
+    except Exception as e:          # a builder's: Lark's parse raises it again, where it belongs
+        raise Unclean() from e
+
+
+class _Compiled:
+    """What the loop reads of one Lark parser (see _compile)."""
+
+    def __init__(self, match, kinds, keywords, watched_names, newline_types, states, start, end):
+        self.match, self.kinds, self.keywords, self.watched_names = match, kinds, keywords, watched_names
+        self.newline_types, self.states, self.start, self.end = newline_types, states, start, end
+
+
+def _compile(p):
+    """What the loop needs of ``p.lark``, or None where it is not the shape
+    this loop knows (then Lark parses every text)."""
+    lark = p.lark
+    lexer = lark.parser.lexer
+    mres = lexer.scanner._mres          # builds the lexer's callbacks too
+    if len(mres) != 1 or lark.options.lexer != "basic" or len(lark.options.start) != 1:
+        return None
+    kinds, keywords, watched_names = {}, {}, frozenset()
+    for type_ in mres[0].groupindex:
+        kind = _kind(lexer.callback.get(type_), type_ in lexer.ignore_types, p)
+        if kind is None:
+            return None
+        if isinstance(kind, tuple):     # a NAME: the keywords it may be, and which final types are watched
+            kind, keywords, watched_names = _PLAIN, kind[0], kind[1]
+        kinds[type_] = kind
+    lalr = lark.parser.parser.parser
+    if any(isinstance(k, str) for k in lalr.callbacks):
+        return None                     # a transformer method for a terminal: not _Build's
+    reductions = {}
+    for rule, cb in lalr.callbacks.items():
+        got = _reduction(rule, cb, p.builder)
+        if got is None:
+            return None
+        reductions[id(rule)] = got
+    table = lalr.parse_table
+    states = {state: {t: (None, arg) if kind is Shift else reductions[id(arg)] for t, (kind, arg) in acts.items()}
+              for state, acts in table.states.items()}
+    start = lark.options.start[0]
+    return _Compiled(mres[0].match, kinds, keywords, watched_names, lexer.newline_types, states,
+                     table.start_states[start], table.end_states[start])
+
+
+def _kind(cb, ignored: bool, p):
+    """What the lexer does with a terminal whose Lark callback is ``cb``."""
+    if cb is None:
+        return _SKIP if ignored else _PLAIN
+    if cb is p.keep_comment and ignored:
+        return _COMMENT
+    if ignored:
+        return None
+    if cb == p.nesting.watch:
+        return _WATCHED
+    if isinstance(cb, CallChain) and isinstance(cb.callback1, UnlessCallback) and cb.callback2 == p.nesting.watch:
+        scanner = cb.callback1.scanner
+        if scanner.g_regex_flags or any(t.pattern.type != "str" or t.pattern.flags for t in scanner.terminals):
+            return None
+        keywords = {t.pattern.value: t.name for t in scanner.terminals}
+        # Lark calls the watch after the keyword's retyping only where its
+        # condition holds (it holds for one type only: see _Nesting.watch)
+        watched = frozenset(t for t in ("NAME", *keywords.values()) if cb.cond(Token(t, "")))
+        return keywords, watched
+    return None
+
+
+def _reduction(rule, cb, builder):
+    """(size, the rule's name, how its value is made) for one rule: None for
+    a one-symbol rule whose value is its child itself (Lark's
+    ExpandSingleChild), else a function of the children and the file."""
+    size = len(rule.expansion)
+    plan = None
+    if type(cb) in (ChildFilterLALR, ChildFilterLALR_NoPlaceholders):
+        plan = [(i, bool(expand), (rest[0] if rest else 0)) for i, expand, *rest in cb.to_include]
+        plan = (plan, getattr(cb, "append_none", 0) or 0)
+        cb = cb.node_builder
+    single = type(cb) is ExpandSingleChild
+    if single:
+        cb = cb.node_builder
+    if single and size == 1 and plan in (None, ([(0, False, 0)], 0)):
+        return size, rule.origin.name, None
+    if isinstance(cb, partial) and getattr(cb.func, "__name__", "") == "default_callback" and cb.args:
+        if not cb.args[0].startswith("_"):
+            return None                 # a Tree Lark would keep: no node of ours
+        make = _inline
+    elif getattr(cb, "__self__", None) is builder and cb.__name__ in _BUILDERS:
+        make = _BUILDERS[cb.__name__]
+    else:
+        return None
+    return size, rule.origin.name, _with_plan(plan, make, single)
+
+
+def _with_plan(plan, make, single: bool):
+    """The reduction's function: Lark's child filter ``plan`` (None: every
+    child), then ``make`` (or, for ExpandSingleChild, a lone child itself)."""
+    if plan is None:
+        def run(s, file):
+            return s[0] if single and len(s) == 1 else make(s, file)
+        return run
+    include, append_none = plan
+
+    def run(s, file):
+        filtered = []
+        for i, expand, add_none in include:
+            if add_none:
+                filtered += [None] * add_none
+            if expand:
+                if filtered:
+                    filtered += s[i]
+                else:               # left recursion: the list grows in place, as Lark's does
+                    filtered = s[i]
+            else:
+                filtered.append(s[i])
+        if append_none:
+            filtered += [None] * append_none
+        return filtered[0] if single and len(filtered) == 1 else make(filtered, file)
+    return run
+
+
+def _inline(c, file):
+    return c if type(c) is _Inline else _Inline(c)
+
+
+def _tokens(c: _Compiled, nesting, text: str, file: str, first_line: int, comments: list):
+    """Lark's basic lexer, as the fast path needs it: (type, text, line,
+    column, end line, end column) a token, then ("$END",); comments into
+    ``comments``; the nesting watch on the tokens Lark gives it, raising
+    Unclean where it would raise (E109)."""
+    match, kinds, keywords, watched_names, newline_types = c.match, c.kinds, c.keywords, c.watched_names, \
+        c.newline_types
+    line, line_start, pos, n = first_line, 0, 0, len(text)
+    watch = _Watch(nesting, text)
+    while pos < n:
+        m = match(text, pos)
+        if m is None:
+            raise Unclean()
+        type_, end = m.lastgroup, m.end()
+        kind = kinds[type_]
+        line0, col0 = line, pos - line_start + 1
+        if type_ in newline_types:
+            value = m.group()
+            k = value.rfind("\n")
+            if k >= 0:
+                line += value.count("\n")
+                line_start = pos + k + 1
+        if kind is _SKIP:
+            pos = end
+            continue
+        value = m.group()
+        if kind is _COMMENT:
+            comments.append(A.Comment(value, new_span(file, line0, col0, line0, col0 + len(value))))
+        else:
+            if keywords and type_ == "NAME":
+                type_ = keywords.get(value, type_)
+                kind = _WATCHED if type_ in watched_names else _PLAIN
+            if kind is _WATCHED:
+                type_ = watch(type_, pos, end)
+            yield type_, value, line0, col0, line, end - line_start + 1
+        pos = end
+    yield ("$END",)
+
+
+class _Watch:
+    """matc.frontend.parser._Nesting.watch on (type, start, end) instead of a
+    Token, step for step: the same open brackets, minus run and previous
+    token, the same retyping of a ramp point's '(' and the same limit."""
+
+    __slots__ = ("nesting", "text", "open", "minus", "prev_type", "prev_end")
+
+    def __init__(self, nesting, text: str):
+        self.nesting, self.text, self.open, self.minus, self.prev_type, self.prev_end = \
+            nesting, text, [], 0, None, 0
+
+    def __call__(self, t: str, start: int, end: int) -> str:
+        opened, prev_type, prev_end = self.open, self.prev_type, self.prev_end
+        final = t
+        if t == "LPAR" and opened and opened[-1] == _RAMP and \
+                self.nesting.starts_point_at(self.text, prev_type, prev_end, start):
+            final = "PAREN_AFTER_SPACE"
+        self.prev_type, self.prev_end = final, end
+        if t == "MINUS":
+            self.minus += 1
+        else:
+            self.minus = 0
+            if t in _OPEN:
+                ramp = t == "LBRACE" and prev_type == "RPAR" and \
+                    self.nesting.blank_between(self.text, prev_end, start)
+                opened.append(_RAMP if ramp else t)
+            elif t in _CLOSE and opened:
+                opened.pop()
+        if len(opened) + self.minus > MAX_NESTING:
+            raise Unclean()         # E109: Lark's parse reports it
+        return final
+
+
+def _run(c: _Compiled, tokens, file: str):
+    states, end_state = c.states, c.end
+    state_stack, value_stack = [c.start], []
+    for tok in tokens:
+        kind = tok[0]
+        while True:
+            op = states[state_stack[-1]].get(kind)
+            if op is None:
+                raise Unclean()
+            if op[0] is None:           # shift
+                if kind == "$END":
+                    raise Unclean()
+                state_stack.append(op[1])
+                value_stack.append(tok)
+                break
+            size, origin, make = op
+            if make is None:
+                del state_stack[-1]     # a rule whose value is its one child: it stays where it is
+            else:
+                if size:
+                    s = value_stack[-size:]
+                    del state_stack[-size:]
+                    del value_stack[-size:]
+                else:
+                    s = []
+                value_stack.append(make(s, file))
+            state_stack.append(states[state_stack[-1]][origin][1])
+            if kind == "$END" and state_stack[-1] == end_state:
+                return value_stack[-1]
+    raise Unclean()
+
+
+# --------------------------------------------------------------------------- the nodes, as _Build makes them
+
+
+def _sp(file, t):
+    return new_span(file, t[2], t[3], t[4], t[5])
+
+
+def _join(file, a, b):
+    """A.join of the spans of ``a`` and ``b`` (a token or a node)."""
+    if type(a) is tuple:
+        line, col = a[2], a[3]
+    else:
+        s = a.span
+        line, col = s.line, s.col
+    if type(b) is tuple:
+        return new_span(file, line, col, b[4], b[5])
+    s = b.span
+    return new_span(file, line, col, s.end_line, s.end_col)
+
+
+def _unquote(s: str) -> str:
+    return s[1:-1].replace('\\"', '"').replace("\\\\", "\\")
+
+
+def _start(c, file):
+    return list(c)
+
+
+def _import_decl(c, file):
+    return A.ImportDecl(_unquote(c[0][1]), _sp(file, c[0]))
+
+
+def _fn_decl(c, file):
+    name, *rest = c
+    body = rest[-1]
+    params = [(p[1], _sp(file, p)) for p in rest[:-1] if p is not None]
+    return A.FnDecl(name[1], _sp(file, name), params, body, _join(file, name, body))
+
+
+def _material_decl(c, file):
+    name, *members, rbrace = c
+    return A.MaterialDecl(name[1], _sp(file, name), members, _join(file, name, rbrace))
+
+
+def _binding(c, file):
+    name, expr = c
+    return A.Binding(name[1], _sp(file, name), expr, _join(file, name, expr))
+
+
+def _output_decl(c, file):
+    label, *args, rpar = c
+    return A.OutputDecl(label[1], _sp(file, label), [a for a in args if a is not None], _join(file, label, rpar))
+
+
+def _binop(c, file):
+    left, op, right = c
+    return A.BinOp(op[1], left, right, _join(file, left, right), _sp(file, op))
+
+
+def _neg(c, file):
+    return A.Neg(c[1], _join(file, c[0], c[1]))
+
+
+def _number(c, file):
+    t = c[0]
+    return A.Number(float(t[1]), t[1], _sp(file, t))
+
+
+def _hexcolor(c, file):
+    t = c[0]
+    return A.HexColor(hex_to_linear(t[1][1:]), t[1], _sp(file, t))
+
+
+def _string(c, file):
+    return A.String(_unquote(c[0][1]), _sp(file, c[0]))
+
+
+def _name(c, file):
+    return A.Name(c[0][1], _sp(file, c[0]))
+
+
+def _paren(c, file):
+    return A.Paren(c[1], _join(file, c[0], c[2]))
+
+
+def _list(c, file):
+    lsqb, *items, rsqb = c
+    return A.ListExpr([i for i in items if i is not None], _join(file, lsqb, rsqb))
+
+
+def _call(c, file):
+    name, lpar, *rest = c
+    block = rest.pop() if rest and (rest[-1] is None or type(rest[-1]) is _Ramp) else None
+    rpar = rest.pop()
+    args = [a for a in rest if a is not None]
+    end = block[1] if block else rpar
+    return A.Call(name[1], _sp(file, name), args, block[0] if block else None, _join(file, name, end))
+
+
+def _arg(c, file):
+    v = c[0]
+    return A.Arg(None, v, _sp(file, v) if type(v) is tuple else v.span)
+
+
+def _kwarg(c, file):
+    kw, value = c
+    return A.Arg(kw[1], value, _join(file, kw, value), _sp(file, kw))
+
+
+def _ramp_block(c, file):
+    *points, rbrace = c
+    return _Ramp((points, rbrace))
+
+
+def _ramp_point(c, file):
+    return A.RampPointExpr(c[0], c[1], _join(file, c[0], c[1]))
+
+
+#: _Build's method name -> the builder here that makes the same node.
+_BUILDERS = {"start": _start, "import_decl": _import_decl, "fn_decl": _fn_decl, "material_decl": _material_decl,
+             "binding": _binding, "output_decl": _output_decl, "binop": _binop, "neg": _neg, "number": _number,
+             "hexcolor": _hexcolor, "string": _string, "name": _name, "paren": _paren, "list": _list,
+             "call": _call, "arg": _arg, "kwarg": _kwarg, "ramp_block": _ramp_block, "ramp_point": _ramp_point}
