@@ -236,6 +236,49 @@ def _tokens(c: _Compiled, nesting, text: str, file: str, first_line: int, commen
     yield ("$END",)
 
 
+def code_tokens(p, text: str):
+    """(the (type, text) of every token the parser reads in ``text``, its
+    comments' texts); raises Unclean where parse_clean would."""
+    c = p.fast
+    if c is None:
+        c = p.fast = _compile(p) or False
+    if c is False:
+        raise Unclean()
+    comments: list = []
+    return [t[:2] for t in _tokens(c, p.nesting, text, "", 1, comments)], [x.text for x in comments]
+
+
+def lex_clean(p, text: str) -> list:
+    """Every token of ``text``, white space and comments included, as
+    (type, text, line, column, end line, end column): what
+    ``Lark.lex(text, dont_ignore=True)`` gives outside a parse (keywords
+    retyped, no nesting watch), for the formatter.  Raises Unclean at a
+    character no terminal takes."""
+    c = p.fast
+    if c is None:
+        c = p.fast = _compile(p) or False
+    if c is False:
+        raise Unclean()
+    match, keywords, newline_types = c.match, c.keywords, c.newline_types
+    line, line_start, pos, n, out = 1, 0, 0, len(text), []
+    while pos < n:
+        m = match(text, pos)
+        if m is None:
+            raise Unclean()
+        type_, end, value = m.lastgroup, m.end(), m.group()
+        line0, col0 = line, pos - line_start + 1
+        if type_ in newline_types:
+            k = value.rfind("\n")
+            if k >= 0:
+                line += value.count("\n")
+                line_start = pos + k + 1
+        if keywords and type_ == "NAME":
+            type_ = keywords.get(value, type_)
+        out.append((type_, value, line0, col0, line, end - line_start + 1))
+        pos = end
+    return out
+
+
 class _Watch:
     """matc.frontend.parser._Nesting.watch on (type, start, end) instead of a
     Token, step for step: the same open brackets, minus run and previous

@@ -158,9 +158,11 @@ def _shape(e, out: list):
     return out
 
 
-def _format(text: str, path: str, chunks=None, parsed=None):
-    """(the layout, its parse); ``parsed``: the parse of ``text``, where the caller has it."""
-    from matc.frontend.parser import parse
+def _format(text: str, path: str, chunks=None, parsed=None, tree: bool = True):
+    """(the layout, its parse); ``parsed``: the parse of ``text``, where the
+    caller has it; ``tree``: False where the caller does not need the
+    layout's parse (then it may be None)."""
+    from matc.frontend.parser import parse, same_code
     from matc.frontend.chunks import parse_chunked
 
     def parse_of(t: str, cache):
@@ -182,6 +184,11 @@ def _format(text: str, path: str, chunks=None, parsed=None):
         # what was given is its own layout (most of an edited document is): the
         # layout parses to the same tree and comments, being the same text
         return result, module
+    if not tree and same_code(text, result):
+        # the layout holds the same tokens as the text (only white space
+        # moved): it parses to the same tree, and lexing it is cheaper than
+        # parsing it and comparing the trees
+        return result, None
     module2, diags2 = parse_of(result, chunks and chunks[1])
     same = (not diags2 and module2 is not None
             and _shape(module.items, []) == _shape(module2.items, [])
@@ -197,7 +204,8 @@ def format_source(text: str, path: str = "<input>", chunks=None) -> str:
     diagnostics) when it does not parse: fmt never guesses.  ``chunks``: two
     matc.frontend.chunks.ChunkCache, for the text and for the result (an
     editor's document formatted again after an edit re-parses only what changed)."""
-    return format_parsed(text, path, chunks)[0]
+    from matc.system.deep import run_deep
+    return run_deep(_format, text.replace("\r\n", "\n"), path, chunks, tree=False)[0]
 
 
 def format_parsed(text: str, path: str = "<input>", chunks=None):

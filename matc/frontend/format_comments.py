@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import bisect
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import NamedTuple, Optional
 
+from matc.diagnostics import new_span
 from matc.frontend import ast as A
 
 
-@dataclass
-class _Tok:
+class _Tok(NamedTuple):
+    """One code token (a tuple: a big file has a million)."""
     value: str
     type: str
     line: int
@@ -72,19 +73,19 @@ class CommentPlacement:
 
     # ------------------------------------------------------------------ tokens
     def _lex(self):
-        from matc.frontend.parser import lex
+        from matc.frontend.parser import lex_layout
         pending: list[A.Comment] = []
-        toks = lex(self.text)
-        for tok in toks:
-            if tok.type == "WS":
+        toks, new = self.toks, tuple.__new__
+        for type_, value, line, col, end_line, end_col in lex_layout(self.text):
+            if type_ == "WS":
                 continue
-            if tok.type == "COMMENT":
-                pending.append(A.Comment(str(tok).rstrip(), _span(tok)))
+            if type_ == "COMMENT":
+                pending.append(A.Comment(value.rstrip(), new_span("", line, col, end_line, end_col)))
                 continue
-            for c in pending:
-                self.comment_toks.append((len(self.toks), c))
-            pending = []
-            self.toks.append(_Tok(str(tok), tok.type, tok.line, tok.column, tok.end_line, tok.end_column))
+            if pending:
+                self.comment_toks += [(len(toks), c) for c in pending]
+                pending = []
+            toks.append(new(_Tok, (value, type_, line, col, end_line, end_col)))
         for c in pending:
             self.comment_toks.append((len(self.toks), c))
 
@@ -291,8 +292,3 @@ class CommentPlacement:
         """Source text of a one-line span, verbatim."""
         return self.lines[span.line - 1][span.col - 1:span.end_col - 1]
 
-
-
-def _span(tok):
-    from matc.ir.fragments import Span
-    return Span("", tok.line, tok.column, tok.end_line, tok.end_column)

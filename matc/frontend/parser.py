@@ -400,6 +400,36 @@ def lex(text: str, *, partial: bool = False) -> list:
             return toks
 
 
+def lex_layout(text: str) -> list:
+    """Every token of ``text`` as lex() gives them, as (type, text, line,
+    column, end line, end column) tuples: the formatter's, without a lark
+    Token each.  Raises lark's UnexpectedInput as lex() does."""
+    from matc.frontend.fast_build import lex_clean
+    with _in_use() as p:
+        try:
+            return lex_clean(p, text)
+        except Unclean:
+            return [(t.type, str(t), t.line, t.column, t.end_line, t.end_column)
+                    for t in p.lark.lex(text, dont_ignore=True)]
+
+
+def same_code(text: str, other: str) -> bool:
+    """Whether ``other`` holds the tokens ``text`` does, as the parser reads
+    them (their types, the nesting watch's retyping included, and their
+    texts, in order), and the same comments (trailing blanks aside), ``text``
+    parsing cleanly: then ``other`` parses cleanly to the same tree as
+    ``text``, positions aside (the parse is a function of that sequence).
+    False where that cannot be told this way."""
+    from matc.frontend.fast_build import code_tokens
+    with _in_use() as p:
+        try:
+            a, ca = code_tokens(p, text)
+            b, cb = code_tokens(p, other)
+        except Unclean:
+            return False
+    return a == b and sorted(c.rstrip() for c in ca) == sorted(cb)
+
+
 def _from_table(text: str, kw: dict) -> Optional[Lark]:
     """The parser from the table generated into the package, which saves the
     grammar's analysis at every start (matc/frontend/parser_table.py); None

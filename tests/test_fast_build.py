@@ -1,0 +1,125 @@
+"""matc.frontend.fast_build: the tree built in the fast loop is the one Lark
+and matc.frontend.parser._Build build (every node, field and span, the
+comments, the diagnostics), on random texts made of the language's pieces;
+its lexing for the formatter is Lark's; and the formatter's check by tokens
+(parser.same_code) says yes only where the parse cannot differ."""
+from __future__ import annotations
+
+import random
+from pathlib import Path
+
+import pytest
+
+import matc.frontend.parser as P
+from matc.frontend.fast_parse import Unclean
+from matc.frontend.format import format_parsed, format_source
+from tests.test_incremental import parsed
+
+ROOT = Path(__file__).resolve().parent.parent
+TEXTS = [p.read_text(encoding="utf-8", errors="replace")
+         for p in sorted((ROOT / "matc" / "data" / "stdlib_materials").glob("*.mat"))]
+
+#: Expression pieces, most of them valid where they fall: the random texts
+#: below are mostly clean, so the fast loop builds most of them.
+ATOMS = ["1", "0.5", "2e-3", ".25", "#aBcDeF", '"s\\"q"', "x", "uv", "rgb(1, 0, 0)", "f()", "[1, 2,]", "[]",
+         "light(direct_and_ambient, falloff: 0.1,)", "ramp(x) { 0: #000000 1: rgb(1,1,1) }",
+         "ramp(x) { -2: inf (-1): 0.25 }", "ramp(x) { 0: rgb (1, 0, 0) }", "(x)", "- - x", "-(1)"]
+
+
+def expr(rng: random.Random, depth: int = 0) -> str:
+    if depth > 3 or rng.random() < 0.4:
+        return rng.choice(ATOMS)
+    kind = rng.randrange(4)
+    if kind == 0:
+        return f"{expr(rng, depth + 1)} {rng.choice('+-*/')} {expr(rng, depth + 1)}"
+    if kind == 1:
+        return f"({expr(rng, depth + 1)})"
+    if kind == 2:
+        args = [expr(rng, depth + 1) if rng.random() < 0.7 else f"k: {expr(rng, depth + 1)}" for _ in range(3)]
+        return f"g({', '.join(args)}{rng.choice(['', ','])})"
+    return "-" + expr(rng, depth + 1)
+
+
+def program(rng: random.Random) -> str:
+    out = ['import "common.mat"  # a comment'] if rng.random() < 0.5 else []
+    out.append(f"fn f(a, b{rng.choice(['', ','])}) = {expr(rng)}")
+    for k in range(rng.randint(1, 3)):
+        members = [f"    b{i} = {expr(rng)}{rng.choice(['', '  # why'])}" for i in range(rng.randint(0, 4))]
+        members.append(f"    output color(front: {expr(rng)})")
+        out.append(f"material m{k} {{\n" + "\n".join(members) + "\n}")
+    text = "\n\n".join(out) + "\n"
+    if rng.random() < 0.3:              # a slip: the text goes to Lark and its recovery
+        p = rng.randrange(len(text))
+        text = text[:p] + rng.choice(["(", ")", "}", "=", ",", "@", '"', "material "]) + text[p:]
+    return text
+
+
+def both(text: str, first_line: int, monkeypatch):
+    """(parse with the fast loop where it takes the text, whether it did; parse by Lark alone)."""
+    took = []
+    real = P.parse_clean
+
+    def counted(*a):
+        got = real(*a)
+        took.append(1)
+        return got
+    monkeypatch.setattr(P, "parse_clean", counted)
+    fast = parsed(*P.parse(text, "/x/a.mat", first_line))
+
+    def refuse(*a):
+        raise Unclean()
+    monkeypatch.setattr(P, "parse_clean", refuse)
+    lark = parsed(*P.parse(text, "/x/a.mat", first_line))
+    monkeypatch.setattr(P, "parse_clean", real)
+    return fast, bool(took), lark
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_fast_tree_is_lark_s_tree_on_random_programs(seed, monkeypatch):
+    rng = random.Random(seed)
+    fast_count = 0
+    for _ in range(60):
+        text = program(rng)
+        fast, took, lark = both(text, rng.choice([1, 1, 12]), monkeypatch)
+        assert fast == lark, text
+        fast_count += took
+    assert fast_count >= 30                 # most texts were the fast loop's
+
+
+@pytest.mark.parametrize("make", [
+    lambda n: "material m { a = " + "-" * (n - 1) + "b }",             # the brace and n - 1 minus signs
+    # a name does not end a run of minus signs (the watch never sees a name)
+    lambda n: "material m { a = - x " + "- " * (n - 2) + "y }",
+    lambda n: "material m { a = " + "(" * (n - 1) + "1" + ")" * (n - 1) + " }"])
+def test_the_nesting_limit_is_lark_s_at_its_edge(make, monkeypatch):
+    # a limit of 40 in both (the watch and the fast loop read it from their
+    # modules): the same code as at the real limit, at a thousandth of the cost
+    import matc.frontend.fast_build as FB
+    monkeypatch.setattr(P, "MAX_NESTING", 40)
+    monkeypatch.setattr(FB, "MAX_NESTING", 40)
+    for n in (39, 40, 41):
+        fast, took, lark = both(make(n), 1, monkeypatch)
+        assert fast == lark
+        assert took == (n <= 40)            # the fast loop refuses exactly what Lark reports
+        assert (n > 40) == any(code == "E109" for code, _, _ in fast[2])
+
+
+def test_the_formatter_s_tokens_are_lark_s():
+    lark = P._Parser().lark
+    for text in TEXTS + ["material m {\r\n\ta = 1\r\n}  # end", "materialx = fnord"]:
+        want = [(t.type, str(t), t.line, t.column, t.end_line, t.end_column) for t in lark.lex(text, dont_ignore=True)]
+        assert P.lex_layout(text) == want
+
+
+def test_same_code_only_where_the_parse_cannot_differ():
+    text = "material m {\n  r = ramp(x) { -2: inf (-1): 0.25 }  # c\n  output color(front: f(1, 2))\n}\n"
+    assert P.same_code(text, text.replace("  ", "    ").replace("\n", "\n\n"))
+    assert not P.same_code(text, text.replace("inf (-1)", "inf(-1)"))     # a call now, not a point
+    assert not P.same_code(text, text.replace("f(1, 2)", "f(1, 2,)"))
+    assert not P.same_code(text, text.replace("# c", "# d"))
+    assert not P.same_code(text, text.replace("{ -2", "{ @ -2"))
+
+
+@pytest.mark.parametrize("text", TEXTS[:6] + ["material m {\n      a   =  1 # c\n  output color(front: a)\n}"])
+def test_the_layout_checked_by_tokens_is_the_layout_checked_by_its_tree(text):
+    assert format_source(text) == format_parsed(text)[0]
