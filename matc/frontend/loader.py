@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import functools
 import os
 import stat
 from dataclasses import dataclass, field
@@ -41,9 +42,12 @@ def import_path_dirs() -> list[Path]:
     return [Path(p) for p in os.environ.get("MATC_PATH", "").split(os.pathsep) if p]
 
 
+@functools.lru_cache(maxsize=1)
 def bundled_stdlib() -> Optional[Path]:
     """The stdlib's folder, package data (real files: in a checkout, an sdist,
-    a wheel and on Windows alike)."""
+    a wheel and on Windows alike).  Looked up once: where this module lies
+    does not change while it runs, and resolving it for every file linted
+    was 2% of `matc lint` over 1,000 small files."""
     d = Path(__file__).resolve().parent.parent / "data" / "stdlib_materials"
     return d if d.is_dir() else None
 
