@@ -25,6 +25,7 @@ and diagnostics.
 from __future__ import annotations
 
 from functools import partial
+from itertools import zip_longest
 
 from lark import Token
 from lark.lexer import CallChain, UnlessCallback
@@ -236,16 +237,22 @@ def _tokens(c: _Compiled, nesting, text: str, file: str, first_line: int, commen
     yield ("$END",)
 
 
-def code_tokens(p, text: str):
-    """(the (type, text) of every token the parser reads in ``text``, its
-    comments' texts); raises Unclean where parse_clean would."""
+def same_code(p, text: str, other: str) -> bool:
+    """Whether ``other`` holds the tokens ``text`` does, as the parser reads
+    them (types, the nesting watch's retyping included, and texts, in
+    order) and the same comments (trailing blanks aside); read in step, so
+    the first difference ends it.  Raises Unclean where parse_clean would."""
     c = p.fast
     if c is None:
         c = p.fast = _compile(p) or False
     if c is False:
         raise Unclean()
-    comments: list = []
-    return [t[:2] for t in _tokens(c, p.nesting, text, "", 1, comments)], [x.text for x in comments]
+    ca: list = []
+    cb: list = []
+    for x, y in zip_longest(_tokens(c, p.nesting, text, "", 1, ca), _tokens(c, p.nesting, other, "", 1, cb)):
+        if x is None or y is None or x[:2] != y[:2]:
+            return False
+    return sorted(x.text.rstrip() for x in ca) == sorted(x.text for x in cb)
 
 
 def lex_clean(p, text: str) -> list:

@@ -420,14 +420,14 @@ def same_code(text: str, other: str) -> bool:
     parsing cleanly: then ``other`` parses cleanly to the same tree as
     ``text``, positions aside (the parse is a function of that sequence).
     False where that cannot be told this way."""
-    from matc.frontend.fast_build import code_tokens
+    from matc.frontend.fast_build import same_code as same
+    if text.count(",") != other.count(","):
+        return False        # told at once: a layout that adds or drops trailing commas
     with _in_use() as p:
         try:
-            a, ca = code_tokens(p, text)
-            b, cb = code_tokens(p, other)
+            return same(p, text, other)
         except Unclean:
             return False
-    return a == b and sorted(c.rstrip() for c in ca) == sorted(cb)
 
 
 def _from_table(text: str, kw: dict) -> Optional[Lark]:
