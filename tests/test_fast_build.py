@@ -123,3 +123,31 @@ def test_same_code_only_where_the_parse_cannot_differ():
 @pytest.mark.parametrize("text", TEXTS[:6] + ["material m {\n      a   =  1 # c\n  output color(front: a)\n}"])
 def test_the_layout_checked_by_tokens_is_the_layout_checked_by_its_tree(text):
     assert format_source(text) == format_parsed(text)[0]
+
+
+def test_the_comment_hosts_sweep_is_the_scan_it_replaced():
+    """CommentPlacement.hosts (one sweep) picks, for a comment at every
+    place, the anchor the scan over all anchors picked: the deepest around
+    it, the first of the deepest."""
+    from matc.frontend.format import _Layout
+    rng = random.Random(3)
+    checked = 0
+    for _ in range(120):
+        text = "\n".join(line.replace(" + ", f" +  # c{rng.randrange(9)}\n ", 1) if rng.random() < 0.5 else line
+                         for line in program(rng).split("\n"))
+        module, diags = P.parse(text)
+        if diags:
+            continue
+        lay = _Layout(text, module)
+        lay.collect()
+        inner = [(nxt - 1, nxt, c) for nxt, c in lay.comment_toks]
+
+        def scan(prev, nxt):
+            host = None
+            for a in lay.anchors:
+                if a.start <= prev and nxt <= a.end and (host is None or a.depth > host.depth):
+                    host = a
+            return host
+        assert [id(a) for a in lay.hosts(inner)] == [id(scan(p, q)) for p, q, _ in inner], text
+        checked += len(inner)
+    assert checked > 100

@@ -10,6 +10,7 @@ comments back as lines."""
 from __future__ import annotations
 
 import bisect
+import heapq
 from dataclasses import dataclass, field
 from typing import NamedTuple, Optional
 
@@ -88,6 +89,27 @@ class CommentPlacement:
             toks.append(new(_Tok, (value, type_, line, col, end_line, end_col)))
         for c in pending:
             self.comment_toks.append((len(self.toks), c))
+
+    def hosts(self, inner: list) -> list:
+        """For each (prev, nxt, _) of ``inner`` (nxt never decreasing, and
+        prev == nxt - 1), the deepest anchor that holds both tokens, the
+        first of the deepest in self.anchors (None where none does): one
+        sweep over the anchors by where they start, with the candidates in a
+        heap (one that ends before nxt is out for good, nxt only growing),
+        not every anchor for every comment (quadratic in a file full of
+        comments inside operator chains)."""
+        anchors = self.anchors
+        order = sorted(range(len(anchors)), key=lambda i: anchors[i].start)
+        heap: list = []
+        k, out = 0, []
+        for prev, nxt, _ in inner:
+            while k < len(order) and anchors[order[k]].start <= prev:
+                heapq.heappush(heap, (-anchors[order[k]].depth, order[k]))
+                k += 1
+            while heap and anchors[heap[0][1]].end < nxt:
+                heapq.heappop(heap)
+            out.append(anchors[heap[0][1]] if heap else None)
+        return out
 
     def idx_start(self, span) -> int:
         return self.start_at[(span.line, span.col)]
@@ -220,11 +242,7 @@ class CommentPlacement:
                     self.forced.add(key)
                     continue
             inner.append((prev, nxt, c))
-        for prev, nxt, c in inner:
-            host = None
-            for a in self.anchors:
-                if a.start <= prev and nxt <= a.end and (host is None or a.depth > host.depth):
-                    host = a
+        for (prev, nxt, c), host in zip(inner, self.hosts(inner)):
             if host is None:   # pragma: no cover - every token is inside some item
                 self.footer.setdefault(("file",), []).append((c, False))
                 continue
