@@ -28,8 +28,7 @@ class _Tok(NamedTuple):
     end_col: int
 
 
-@dataclass
-class _Anchor:
+class _Anchor(NamedTuple):
     node: object
     start: int            # token index of the first token
     end: int              # token index of the last token (its comma included)
@@ -53,9 +52,9 @@ class CommentPlacement:
         self.lines = text.split("\n")
         self.toks: list[_Tok] = []
         self.comment_toks: list[tuple[int, A.Comment]] = []   # (index of the next code token, comment)
+        self.start_at: dict[tuple, int] = {}       # (line, column) -> index of the token starting there
+        self.end_at: dict[tuple, int] = {}         # (end line, end column) -> index of the token ending there
         self._lex()
-        self.start_at = {(t.line, t.col): i for i, t in enumerate(self.toks)}
-        self.end_at = {(t.end_line, t.end_col): i for i, t in enumerate(self.toks)}
         self.anchors: list[_Anchor] = []
         self.starts: dict[int, list] = {}
         self.ends: dict[int, list] = {}
@@ -76,7 +75,7 @@ class CommentPlacement:
     def _lex(self):
         from matc.frontend.parser import lex_layout
         pending: list[A.Comment] = []
-        toks, new = self.toks, tuple.__new__
+        toks, new, start_at, end_at = self.toks, tuple.__new__, self.start_at, self.end_at
         for type_, value, line, col, end_line, end_col in lex_layout(self.text):
             if type_ == "WS":
                 continue
@@ -86,6 +85,7 @@ class CommentPlacement:
             if pending:
                 self.comment_toks += [(len(toks), c) for c in pending]
                 pending = []
+            start_at[line, col] = end_at[end_line, end_col] = len(toks)
             toks.append(new(_Tok, (value, type_, line, col, end_line, end_col)))
         for c in pending:
             self.comment_toks.append((len(self.toks), c))
