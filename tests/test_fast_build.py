@@ -151,3 +151,17 @@ def test_the_comment_hosts_sweep_is_the_scan_it_replaced():
         assert [id(a) for a in lay.hosts(inner)] == [id(scan(p, q)) for p, q, _ in inner], text
         checked += len(inner)
     assert checked > 100
+
+
+def test_white_space_is_taken_with_the_next_token_only_where_lark_would_skip_it():
+    from re import _parser as sre
+
+    import matc.frontend.fast_build as FB
+    P.parse("material m {}")
+    with P._in_use() as p:
+        P.parse_clean(p, "material m {}", "a.mat")
+        assert p.fast.match_code is not p.fast.match        # this grammar's WS is taken so
+    assert not FB._may_start(list(sre.parse(r"[A-Za-z_][A-Za-z0-9_]*")), " ")
+    assert not FB._may_start(list(sre.parse(r"(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")), "\n")
+    for pattern in (r"\s*x", r"[^a]", r" ", r"(?:a|\t)", r"\S?x"):     # could start with white space, or unsure
+        assert any(FB._may_start(list(sre.parse(pattern)), c) for c in " \t")

@@ -84,6 +84,81 @@ class _Compiled:
     def __init__(self, match, kinds, keywords, watched_names, newline_types, states, start, end):
         self.match, self.kinds, self.keywords, self.watched_names = match, kinds, keywords, watched_names
         self.newline_types, self.states, self.start, self.end = newline_types, states, start, end
+        self.match_code = match         # the match the parse's lexer runs (see _skipping)
+
+
+def _skipping(mre, lexer, kinds):
+    """The lexer's regular expression with the white space before a token
+    (the ignored terminals without a callback) taken in the same match, or
+    None where that might lex otherwise: Lark's alternation takes the first
+    terminal that matches, so this is its lexing only where no terminal
+    before the white space's own can start with a character the white space
+    starts with (told from the patterns' parse, and where unsure, not done).
+    A token's match then skips what Lark skips one token at a time."""
+    import re
+    from re import _parser as sre
+    patterns = {t.name: t.pattern.to_regexp() for t in lexer.terminals}
+    order = list(mre.groupindex)
+    skip = [t for t in order if kinds.get(t) == _SKIP]
+    if not skip or any(t not in patterns for t in order):
+        return None
+    starts = set()
+    for t in skip:
+        got = _literal_starts(list(sre.parse(patterns[t])))
+        if got is None:
+            return None
+        starts |= got
+    for t in order[:max(order.index(t) for t in skip)]:
+        if t not in skip and any(_may_start(list(sre.parse(patterns[t])), c) for c in starts):
+            return None
+    ws = "|".join(f"(?:{patterns[t]})" for t in skip)
+    return re.compile(f"(?:{ws})*+(?:{mre.pattern})?", mre.flags).match
+
+
+def _literal_starts(items):
+    """The characters a pattern can start with, where it starts with a
+    repeated (at least once) set of literal characters or one literal; else None."""
+    from re import _constants as sc
+    op, av = items[0] if items else (None, None)
+    if op is sc.MAX_REPEAT and av[0] >= 1:
+        return _literal_starts(list(av[2]))
+    if op is sc.LITERAL:
+        return {chr(av)}
+    if op is sc.IN and all(k is sc.LITERAL for k, _ in av):
+        return {chr(v) for _, v in av}
+    return None
+
+
+def _may_start(items, c: str) -> bool:
+    """Whether a pattern (its parse) might match a text starting with ``c``
+    (True where not sure)."""
+    from re import _constants as sc
+    if not items:
+        return True
+    op, av = items[0]
+    if op is sc.LITERAL:
+        return ord(c) == av
+    if op is sc.IN:
+        hit, neg = False, False
+        for k, v in av:
+            if k is sc.NEGATE:
+                neg = True
+            elif k is sc.LITERAL:
+                hit |= ord(c) == v
+            elif k is sc.RANGE:
+                hit |= v[0] <= ord(c) <= v[1]
+            elif k is sc.CATEGORY and v in (sc.CATEGORY_DIGIT, sc.CATEGORY_WORD):
+                hit |= c.isdigit() if v is sc.CATEGORY_DIGIT else (c.isalnum() or c == "_")
+            else:
+                return True
+        return hit != neg
+    if op is sc.SUBPATTERN:
+        return _may_start(list(av[3]), c)
+    if op is sc.BRANCH:
+        return any(_may_start(list(b), c) for b in av[1])
+    if op in (sc.MAX_REPEAT, sc.MIN_REPEAT) and av[0] >= 1:
+        return _may_start(list(av[2]), c)
+    return True
 
 
 def _compile(p):
@@ -115,8 +190,10 @@ def _compile(p):
     states = {state: {t: (None, arg) if kind is Shift else reductions[id(arg)] for t, (kind, arg) in acts.items()}
               for state, acts in table.states.items()}
     start = lark.options.start[0]
-    return _Compiled(mres[0].match, kinds, keywords, watched_names, lexer.newline_types, states,
-                     table.start_states[start], table.end_states[start])
+    c = _Compiled(mres[0].match, kinds, keywords, watched_names, lexer.newline_types, states,
+                  table.start_states[start], table.end_states[start])
+    c.match_code = _skipping(mres[0], lexer, kinds) or c.match
+    return c
 
 
 def _kind(cb, ignored: bool, p):
@@ -203,7 +280,7 @@ def _tokens(c: _Compiled, nesting, text: str, file: str, first_line: int, commen
     column, end line, end column) a token, then ("$END",); comments into
     ``comments``; the nesting watch on the tokens Lark gives it, raising
     Unclean where it would raise (E109)."""
-    match, kinds, keywords, watched_names, newline_types = c.match, c.kinds, c.keywords, c.watched_names, \
+    match, kinds, keywords, watched_names, newline_types = c.match_code, c.kinds, c.keywords, c.watched_names, \
         c.newline_types
     line, line_start, pos, n = first_line, 0, 0, len(text)
     watch = _Watch(nesting, text)
@@ -212,21 +289,27 @@ def _tokens(c: _Compiled, nesting, text: str, file: str, first_line: int, commen
         if m is None:
             raise Unclean()
         type_, end = m.lastgroup, m.end()
+        value = m.group(type_) if type_ is not None else ""
+        if end - len(value) != pos:     # white space skipped in the same match: its lines counted
+            k = text.rfind("\n", pos, end - len(value))
+            if k >= 0:
+                line += text.count("\n", pos, k + 1)
+                line_start = k + 1
+            pos = end - len(value)
+        if type_ is None:
+            if end < n:
+                raise Unclean()
+            break
         kind = kinds[type_]
         line0, col0 = line, pos - line_start + 1
         if type_ in newline_types:
-            value = m.group()
             k = value.rfind("\n")
             if k >= 0:
                 line += value.count("\n")
                 line_start = pos + k + 1
-        if kind is _SKIP:
-            pos = end
-            continue
-        value = m.group()
         if kind is _COMMENT:
             comments.append(A.Comment(value, new_span(file, line0, col0, line0, col0 + len(value))))
-        else:
+        elif kind is not _SKIP:
             if keywords and type_ == "NAME":
                 type_ = keywords.get(value, type_)
                 kind = _WATCHED if type_ in watched_names else _PLAIN
