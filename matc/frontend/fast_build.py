@@ -32,7 +32,7 @@ from lark.lexer import CallChain, UnlessCallback
 from lark.parse_tree_builder import ChildFilterLALR, ChildFilterLALR_NoPlaceholders, ExpandSingleChild
 from lark.parsers.lalr_analysis import Shift
 
-from matc.diagnostics import new_span
+from matc.diagnostics import Span, new_span
 from matc.frontend import ast as A
 from matc.frontend.fast_parse import Unclean
 from matc.limits import MAX_NESTING
@@ -438,7 +438,11 @@ def _run(c: _Compiled, tokens, file: str):
 
 
 def _sp(file, t):
-    return new_span(file, t[2], t[3], t[4], t[5])
+    # new_span's body, here: a call less for one or two spans a token
+    s = _NEW(Span)
+    d = s.__dict__
+    d["file"], d["line"], d["col"], d["end_line"], d["end_col"] = file, t[2], t[3], t[4], t[5]
+    return s
 
 
 def _join(file, a, b):
@@ -449,9 +453,17 @@ def _join(file, a, b):
         s = a.span
         line, col = s.line, s.col
     if type(b) is tuple:
-        return new_span(file, line, col, b[4], b[5])
-    s = b.span
-    return new_span(file, line, col, s.end_line, s.end_col)
+        end_line, end_col = b[4], b[5]
+    else:
+        s = b.span
+        end_line, end_col = s.end_line, s.end_col
+    s = _NEW(Span)
+    d = s.__dict__
+    d["file"], d["line"], d["col"], d["end_line"], d["end_col"] = file, line, col, end_line, end_col
+    return s
+
+
+_NEW = object.__new__
 
 
 def _unquote(s: str) -> str:
