@@ -404,22 +404,24 @@ class _Watch:
 
 def _run(c: _Compiled, tokens, file: str):
     states, end_state = c.states, c.end
-    state_stack, value_stack = [c.start], []
+    top = c.start                       # the state on top of the stack
+    state_stack, value_stack = [top], []
     for tok in tokens:
         kind = tok[0]
         while True:
-            op = states[state_stack[-1]].get(kind)
+            op = states[top].get(kind)
             if op is None:
                 raise Unclean()
             if op[0] is None:           # shift
                 if kind == "$END":
                     raise Unclean()
-                state_stack.append(op[1])
+                top = op[1]
+                state_stack.append(top)
                 value_stack.append(tok)
                 break
             size, origin, make = op
-            if make is None:
-                del state_stack[-1]     # a rule whose value is its one child: it stays where it is
+            if make is None:            # a rule whose value is its one child: it stays where it is
+                top = state_stack[-1] = states[state_stack[-2]][origin][1]
             else:
                 if size:
                     s = value_stack[-size:]
@@ -428,8 +430,9 @@ def _run(c: _Compiled, tokens, file: str):
                 else:
                     s = []
                 value_stack.append(make(s, file))
-            state_stack.append(states[state_stack[-1]][origin][1])
-            if kind == "$END" and state_stack[-1] == end_state:
+                top = states[state_stack[-1]][origin][1]
+                state_stack.append(top)
+            if top == end_state and kind == "$END":
                 return value_stack[-1]
     raise Unclean()
 
