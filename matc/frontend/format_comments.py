@@ -10,14 +10,16 @@ comments back as lines."""
 from __future__ import annotations
 
 import bisect
+import heapq
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import NamedTuple, Optional
 
+from matc.diagnostics import new_span
 from matc.frontend import ast as A
 
 
-@dataclass
-class _Tok:
+class _Tok(NamedTuple):
+    """One code token (a tuple: a big file has a million)."""
     value: str
     type: str
     line: int
@@ -26,8 +28,7 @@ class _Tok:
     end_col: int
 
 
-@dataclass
-class _Anchor:
+class _Anchor(NamedTuple):
     node: object
     start: int            # token index of the first token
     end: int              # token index of the last token (its comma included)
@@ -51,9 +52,9 @@ class CommentPlacement:
         self.lines = text.split("\n")
         self.toks: list[_Tok] = []
         self.comment_toks: list[tuple[int, A.Comment]] = []   # (index of the next code token, comment)
+        self.start_at: dict[tuple, int] = {}       # (line, column) -> index of the token starting there
+        self.end_at: dict[tuple, int] = {}         # (end line, end column) -> index of the token ending there
         self._lex()
-        self.start_at = {(t.line, t.col): i for i, t in enumerate(self.toks)}
-        self.end_at = {(t.end_line, t.end_col): i for i, t in enumerate(self.toks)}
         self.anchors: list[_Anchor] = []
         self.starts: dict[int, list] = {}
         self.ends: dict[int, list] = {}
@@ -72,21 +73,43 @@ class CommentPlacement:
 
     # ------------------------------------------------------------------ tokens
     def _lex(self):
-        from matc.frontend.parser import lex
+        from matc.frontend.parser import lex_layout
         pending: list[A.Comment] = []
-        toks = lex(self.text)
-        for tok in toks:
-            if tok.type == "WS":
+        toks, new, start_at, end_at = self.toks, tuple.__new__, self.start_at, self.end_at
+        for type_, value, line, col, end_line, end_col in lex_layout(self.text):
+            if type_ == "WS":
                 continue
-            if tok.type == "COMMENT":
-                pending.append(A.Comment(str(tok).rstrip(), _span(tok)))
+            if type_ == "COMMENT":
+                pending.append(A.Comment(value.rstrip(), new_span("", line, col, end_line, end_col)))
                 continue
-            for c in pending:
-                self.comment_toks.append((len(self.toks), c))
-            pending = []
-            self.toks.append(_Tok(str(tok), tok.type, tok.line, tok.column, tok.end_line, tok.end_column))
+            if pending:
+                self.comment_toks += [(len(toks), c) for c in pending]
+                pending = []
+            start_at[line, col] = end_at[end_line, end_col] = len(toks)
+            toks.append(new(_Tok, (value, type_, line, col, end_line, end_col)))
         for c in pending:
             self.comment_toks.append((len(self.toks), c))
+
+    def hosts(self, inner: list) -> list:
+        """For each (prev, nxt, _) of ``inner`` (nxt never decreasing, and
+        prev == nxt - 1), the deepest anchor that holds both tokens, the
+        first of the deepest in self.anchors (None where none does): one
+        sweep over the anchors by where they start, with the candidates in a
+        heap (one that ends before nxt is out for good, nxt only growing),
+        not every anchor for every comment (quadratic in a file full of
+        comments inside operator chains)."""
+        anchors = self.anchors
+        order = sorted(range(len(anchors)), key=lambda i: anchors[i].start)
+        heap: list = []
+        k, out = 0, []
+        for prev, nxt, _ in inner:
+            while k < len(order) and anchors[order[k]].start <= prev:
+                heapq.heappush(heap, (-anchors[order[k]].depth, order[k]))
+                k += 1
+            while heap and anchors[heap[0][1]].end < nxt:
+                heapq.heappop(heap)
+            out.append(anchors[heap[0][1]] if heap else None)
+        return out
 
     def idx_start(self, span) -> int:
         return self.start_at[(span.line, span.col)]
@@ -219,11 +242,7 @@ class CommentPlacement:
                     self.forced.add(key)
                     continue
             inner.append((prev, nxt, c))
-        for prev, nxt, c in inner:
-            host = None
-            for a in self.anchors:
-                if a.start <= prev and nxt <= a.end and (host is None or a.depth > host.depth):
-                    host = a
+        for (prev, nxt, c), host in zip(inner, self.hosts(inner)):
             if host is None:   # pragma: no cover - every token is inside some item
                 self.footer.setdefault(("file",), []).append((c, False))
                 continue
@@ -291,8 +310,3 @@ class CommentPlacement:
         """Source text of a one-line span, verbatim."""
         return self.lines[span.line - 1][span.col - 1:span.end_col - 1]
 
-
-
-def _span(tok):
-    from matc.ir.fragments import Span
-    return Span("", tok.line, tok.column, tok.end_line, tok.end_column)
