@@ -298,19 +298,21 @@ def test_a_preview_encoded_band_by_band_is_byte_for_byte_the_one_kept_whole(comp
     assert (tmp_path / f"kept_{name}").read_bytes() == (tmp_path / f"streamed_{name}").read_bytes()
 
 
-@pytest.mark.slow      # three previews up to 2048² under tracemalloc: ~9 s
+@pytest.mark.slow      # three previews up to 2048² under tracemalloc: ~4 s
 def test_a_streamed_still_holds_a_band_not_the_picture(compiled, tmp_path):
     """Written band by band, a still's allocations do not grow with its size
     past a band (1024² and 2048², four and sixteen bands); keeping the pixels
     adds a linear frame (2048² x 24 bytes, 96 MiB)."""
     import tracemalloc
+    from matc.imageio.tonemap import DisplayTransform
+    raw = DisplayTransform(view="Raw")      # the same bands through OpenColorIO, at a seventh of ACES 2.0's CPU
     mat = compiled('material m { output color(front: rgb(1, 0.5, 0.2) * light()) }\n', tmp_path)
     pv.preview_to_file(mat, str(tmp_path / "warm.png"), pv.PreviewSettings(size=16, samples=1))  # the studio image
     peaks = {}
     for size, keep in ((1024, False), (2048, False), (2048, True)):
         tracemalloc.start()
-        pv.preview_to_file(mat, str(tmp_path / f"{size}{keep}.png"), pv.PreviewSettings(size=size, samples=1),
-                           keep_pixels=keep)
+        pv.preview_to_file(mat, str(tmp_path / f"{size}{keep}.png"),
+                           pv.PreviewSettings(size=size, samples=1, display=raw), keep_pixels=keep)
         peaks[size, keep] = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
     assert peaks[2048, False] < peaks[1024, False] + (4 << 20), peaks

@@ -93,7 +93,7 @@ def test_an_animation_is_written_frame_by_frame_in_the_memory_of_one(tmp_path):
 
     def argv(frames):
         return ["preview", str(src), "-o", str(tmp_path / f"{frames}.gif"), "--size", "256", "--samples", "1",
-                "--animate", "0:1", "--frames", str(frames)]
+                "--animate", "0:1", "--frames", str(frames), "--view", "Raw"]     # Raw: OpenColorIO's cheapest view
     small = vm_peak(argv(2))
     r = run_subprocess(argv(48), memory_bytes=small + (48 << 20), env=BOUNDED_ENV, timeout=300)
     assert r.status == 0, r.err[-2000:]
