@@ -91,8 +91,16 @@ class NumpyMath:
     def iclamp(a, low, high):
         return np.clip(a, low, high)
 
-    @staticmethod
-    def where(cond, a, b):
+    def where(self, cond, a, b):
+        # A number given as a Python float is one of this dtype: np.where of
+        # two Python floats is float64, and a one-point ramp's colour
+        # (where(isnan(v), nan, c)) carried float64 through every fragment
+        # after it, so the float32 path rounded a chain of them once, not each
+        # operation (brick, tiles and animated_pulse: a GPU's bits, not these).
+        if isinstance(a, float):
+            a = self.dtype.type(a)
+        if isinstance(b, float):
+            b = self.dtype.type(b)
         # Mostly the condition is the same at every point (no NaN here, no point
         # past the ramp's end): then it picks one side whole, which counting
         # finds in a tenth of where's time.  That side is the answer as it
