@@ -459,3 +459,12 @@ def test_the_fit_stops_at_its_point_limit():
     with pytest.raises(fit.TooManyPoints):
         fit.fit(fit.sin_curve(), 0.0, 1e6, 1e-3, 721)
     assert time.process_time() - start < 1.0
+
+
+@pytest.mark.parametrize("arg,refused", [("rgb(0.1, 0.2, 0.1)", True), ("rgb(0, -0.0, 0)", True),
+                                         ("rgb(0.25, 0.25, 0.25)", False), ("rgb(-0.0, -0.0, -0.0)", False),
+                                         ("-0.0", False)])
+def test_a_number_argument_is_one_number_by_bit_pattern(arg, refused):
+    # -0.0 beside 0.0 is two numbers, as fragment_key tells colours apart
+    got = codes(f"material m {{ output color(front: light(direct, falloff: {arg})) }}")
+    assert got == ([("E107", "'normal_falloff' of light() must be a single number, not a colour")] if refused else [])

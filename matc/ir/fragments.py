@@ -443,8 +443,9 @@ def relink(frag, mapping: Mapping[int, Ref]):
 
 
 
-def _bits(x: float) -> int:
-    # Every NaN is one value: NaN payloads carry no meaning in materials.
+def float_bits(x: float) -> int:
+    """``x``'s bit pattern as fragment_key compares numbers; every NaN is one
+    value (NaN payloads carry no meaning in materials)."""
     if x != x:
         return -1
     return struct.unpack("<q", struct.pack("<d", x))[0]
@@ -460,11 +461,11 @@ def fragment_key(frag: Fragment, with_links: bool = True) -> tuple:
         if wf.kind == REF and not with_links:
             out.append(v is None)
         elif wf.kind == REAL:
-            out.append(_bits(v))
+            out.append(float_bits(v))
         elif wf.kind == MATRIX16:
-            out.append(tuple(_bits(x) for x in v))
+            out.append(tuple(float_bits(x) for x in v))
         elif wf.kind == RAMP_POINTS:
-            out.append(tuple((_bits(p.pos), _bits(p.red), _bits(p.green), _bits(p.blue)) for p in v))
+            out.append(tuple((float_bits(p.pos), float_bits(p.red), float_bits(p.green), float_bits(p.blue)) for p in v))
         else:
             out.append(v)
     return tuple(out)
