@@ -87,3 +87,15 @@ def test_a_lint_process_collects_rarely():
                          stdin=subprocess.DEVNULL)
     from matc.system.collector import YOUNG
     assert got.stderr.split()[-4:] == ["700", "700", str(YOUNG), "True"], got.stderr
+
+
+def test_a_lint_process_loads_the_front_end_and_passes_before_its_first_job():
+    # the first didOpen's lint then pays no imports (~0.1 s of a 5,000-line file's)
+    probe = ("import sys\n"
+             "from matc.lsp import lint_worker\n"
+             "lint_worker.main()\n"         # standard input is empty: it ends at once, having warmed up
+             "print(*[m in sys.modules for m in ('matc.frontend.lower', 'matc.passes.lint', 'matc.passes.ranges')],"
+             " file=sys.stderr)\n")
+    got = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120,
+                         stdin=subprocess.DEVNULL)
+    assert got.stderr.split()[-3:] == ["True"] * 3, got.stderr

@@ -78,6 +78,25 @@ def _on_imports(diags, text: str, path: str) -> list:
     return out
 
 
+#: What a process lints once before its first job (see _warm_up).
+_WARM_UP = ('fn tint(x, c) = x * c\nmaterial warm_up {\n    uv = geometry("map_u", "map_v", "")\n'
+            '    n = noise(perlin, uv * 8)\n    b = tint(n, rgb(1 / 10, 0.5, 0.25))\n'
+            '    output color(front: b * light(direct_and_ambient, falloff: 0.1))\n}\n')
+
+
+def _warm_up() -> None:
+    """Lint a small text before the first job: the front end's and the
+    passes' modules are loaded and their tables made here, not in the first
+    didOpen's lint (~0.12 CPU s of it), and collector.tune() then leaves
+    them out of every collection.  What it finds is dropped; a failure here
+    is the first job's to report."""
+    import tempfile
+    try:
+        lint(_WARM_UP, os.path.join(tempfile.gettempdir(), "matc-lint-warm-up.mat"))
+    except Exception:       # noqa: BLE001 - the same lint fails again, reported, in the job that needs it
+        pass
+
+
 def main() -> None:
     """Jobs, one JSON line each: {"id", "text", "path"} is answered with
     {"id", "diagnostics"} (or {"id", "error"}, or {"id", "cancelled": true}
@@ -88,8 +107,8 @@ def main() -> None:
     import queue
     import threading
     from matc.frontend.incremental import Cancelled, Session
-    from matc import api            # noqa: F401 - loaded before tune() leaves what is loaded out of collections
     from matc.system import collector
+    _warm_up()      # before tune(): what it loads is left out of collections
     collector.tune()
     # replies on a handle of their own; anything printed by accident goes to standard error
     out = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
