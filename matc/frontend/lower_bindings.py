@@ -120,6 +120,8 @@ class BindingLowering:
         """Material.failed: the stand-ins, what failed expressions made before
         they failed (fragments no output or binding reaches) and the bindings
         they named, so that lint does not call what they used dead."""
+        if not self.failed_from:        # no failed expression: every fragment is in todo, so live
+            return frozenset(self.stand_ins)
         starts, ends = [], []          # the failed expressions' id ranges, merged
         for lo, hi in sorted((lo, hi) for hi, lo in self.failed_from.items()):
             if ends and lo <= ends[-1]:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import heapq
 from collections import deque
-from typing import Callable, Hashable, Iterable, Mapping, Sequence
+from typing import Callable, Hashable, Iterable, Mapping, Optional, Sequence
 
 from matc.ir.fragments import Fragment, Material, Output, fragment_key, link_fields, links
 
@@ -174,9 +174,10 @@ def reachable(succ: Succ, roots: Iterable) -> set:
     return seen
 
 
-def live(material: Material) -> set[int]:
-    """The fragments some output reaches (the outputs included)."""
-    return reachable(successors(material),
+def live(material: Material, succ: Optional[Succ] = None) -> set[int]:
+    """The fragments some output reaches (the outputs included); ``succ``:
+    the material's successors(), where the caller has them."""
+    return reachable(successors(material) if succ is None else succ,
                      (fid for fid, f in material.fragments.items() if f.__class__ is Output))
 
 

@@ -334,7 +334,8 @@ def lint_material(material: Material, context=None) -> list[Diagnostic]:
     frags = material.fragments
     out = _unused_bindings(material)
     # What failed expressions used is not dead: the errors say what is wrong there.
-    alive = live(material) | reachable(successors(material), material.failed)
+    succ = successors(material)     # made once for both
+    alive = live(material, succ) | reachable(succ, material.failed)
     if material.outputs():      # without outputs, E207 already says everything is dead
         out += _dead(material, alive)
     ranges = value_ranges(material.fragments, context)
