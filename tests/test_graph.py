@@ -204,3 +204,20 @@ def test_same_graph_agrees_with_a_renumbering(case):
     flipped = dict(m.fragments)
     flipped[0] = frag(1 - k, a, b)
     assert not same_graph(m, ir.Material("m", flipped))
+
+
+def test_replaced_is_dataclasses_replace_for_every_fragment_of_the_stdlib():
+    import dataclasses
+    from pathlib import Path
+    from matc.frontend.loader import load_source
+    root = Path(__file__).resolve().parent.parent / "matc" / "data" / "stdlib_materials"
+    seen = set()
+    for path in sorted(root.glob("*.mat")):
+        for m in load_source(path.read_text(), str(path)).materials:
+            for f in m.fragments.values():
+                seen.add(type(f))
+                for changes in ({"span": None}, {"name": "x"}, {"span": None, "name": None}):
+                    got, want = ir.replaced(f, **changes), dataclasses.replace(f, **changes)
+                    assert type(got) is type(want) and list(got.__dict__.items()) == list(want.__dict__.items())
+                    assert got == want and hash(got) == hash(want) and got is not f
+    assert len(seen) >= 8       # the stdlib reaches most fragment types

@@ -6,7 +6,6 @@ placeholders are replaced and Material.failed is worked out."""
 from __future__ import annotations
 
 import bisect
-import dataclasses
 from typing import Optional
 
 from matc.ir import fragments as ir
@@ -148,4 +147,4 @@ class BindingLowering:
 
 
 def _renamed(f: ir.Fragment, name: str) -> ir.Fragment:
-    return dataclasses.replace(f, name=name)
+    return ir.replaced(f, name=name)

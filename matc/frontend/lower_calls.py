@@ -4,7 +4,6 @@ matched to its parameters, lowered or evaluated by their kind, and handed to
 matc.frontend.lower_builtins for the fragment the call makes."""
 from __future__ import annotations
 
-import dataclasses
 
 from matc.ir import fragments as ir
 from matc.diagnostics import Note
@@ -100,7 +99,7 @@ class CallLowering:
         root = yield (fn.body, Env(thunks, env.calls + (fn.name,)), bld)
         if root is not None and root >= first_new:
             # The fragment the call produces is reported at the call, not in the body.
-            bld.fragments[root] = dataclasses.replace(bld.fragments[root], span=e.span)
+            bld.fragments[root] = ir.replaced(bld.fragments[root], span=e.span)
         return root
 
     def bind_args(self, what: str, params: tuple, args: list, span: Span, recover: bool = True):

@@ -439,7 +439,20 @@ def relink(frag, mapping: Mapping[int, Ref]):
             if changes is None:
                 changes = {}
             changes[name] = mapping[r]
-    return dataclasses.replace(frag, **changes) if changes else frag
+    return replaced(frag, **changes) if changes else frag
+
+
+def replaced(frag: Fragment, **changes) -> Fragment:
+    """dataclasses.replace(frag, **changes) for a fragment and names of its
+    fields: a copy of its fields with ``changes`` over them, without running
+    the generated __init__ again (a fragment has no __post_init__ and no
+    field outside __init__, so the copy is the same): under half the cost,
+    and the lowering renames, relinks and re-places thousands of fragments."""
+    new = object.__new__(frag.__class__)
+    d = new.__dict__
+    d.update(frag.__dict__)
+    d.update(changes)
+    return new
 
 
 
