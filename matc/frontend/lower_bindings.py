@@ -6,7 +6,6 @@ placeholders are replaced and Material.failed is worked out."""
 from __future__ import annotations
 
 import bisect
-import dataclasses
 from typing import Optional
 
 from matc.ir import fragments as ir
@@ -120,6 +119,8 @@ class BindingLowering:
         """Material.failed: the stand-ins, what failed expressions made before
         they failed (fragments no output or binding reaches) and the bindings
         they named, so that lint does not call what they used dead."""
+        if not self.failed_from:        # no failed expression: every fragment is in todo, so live
+            return frozenset(self.stand_ins)
         starts, ends = [], []          # the failed expressions' id ranges, merged
         for lo, hi in sorted((lo, hi) for hi, lo in self.failed_from.items()):
             if ends and lo <= ends[-1]:
@@ -146,4 +147,4 @@ class BindingLowering:
 
 
 def _renamed(f: ir.Fragment, name: str) -> ir.Fragment:
-    return dataclasses.replace(f, name=name)
+    return ir.replaced(f, name=name)

@@ -439,12 +439,26 @@ def relink(frag, mapping: Mapping[int, Ref]):
             if changes is None:
                 changes = {}
             changes[name] = mapping[r]
-    return dataclasses.replace(frag, **changes) if changes else frag
+    return replaced(frag, **changes) if changes else frag
+
+
+def replaced(frag: Fragment, **changes) -> Fragment:
+    """dataclasses.replace(frag, **changes) for a fragment and names of its
+    fields: a copy of its fields with ``changes`` over them, without running
+    the generated __init__ again (a fragment has no __post_init__ and no
+    field outside __init__, so the copy is the same): under half the cost,
+    and the lowering renames, relinks and re-places thousands of fragments."""
+    new = object.__new__(frag.__class__)
+    d = new.__dict__
+    d.update(frag.__dict__)
+    d.update(changes)
+    return new
 
 
 
-def _bits(x: float) -> int:
-    # Every NaN is one value: NaN payloads carry no meaning in materials.
+def float_bits(x: float) -> int:
+    """``x``'s bit pattern as fragment_key compares numbers; every NaN is one
+    value (NaN payloads carry no meaning in materials)."""
     if x != x:
         return -1
     return struct.unpack("<q", struct.pack("<d", x))[0]
@@ -460,11 +474,11 @@ def fragment_key(frag: Fragment, with_links: bool = True) -> tuple:
         if wf.kind == REF and not with_links:
             out.append(v is None)
         elif wf.kind == REAL:
-            out.append(_bits(v))
+            out.append(float_bits(v))
         elif wf.kind == MATRIX16:
-            out.append(tuple(_bits(x) for x in v))
+            out.append(tuple(float_bits(x) for x in v))
         elif wf.kind == RAMP_POINTS:
-            out.append(tuple((_bits(p.pos), _bits(p.red), _bits(p.green), _bits(p.blue)) for p in v))
+            out.append(tuple((float_bits(p.pos), float_bits(p.red), float_bits(p.green), float_bits(p.blue)) for p in v))
         else:
             out.append(v)
     return tuple(out)
