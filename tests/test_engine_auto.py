@@ -197,40 +197,25 @@ def test_a_bitmap_past_the_texture_size_limit_bakes_with_numpy_and_says_so(tmp_p
 
 
 @pytest.mark.gl
-def test_stdlib_bakes_on_gl_are_numpy_s_bits():
-    """GL itself, not auto (which takes numpy for a bake this small): every
-    stdlib material's 64x64 bake, bit for bit.  brick, tiles and
-    animated_pulse differed in the last bit until the numpy namespace's where
-    kept a one-point ramp's colour in float32 (it carried float64 onwards)."""
+@pytest.mark.parametrize("engine, width, height", [("auto", 24, 16), ("gl", 64, 64)])
+def test_stdlib_bakes_are_numpy_s_bits(engine, width, height):
+    """Every stdlib material's bake, bit for bit with numpy's: through auto
+    (which takes numpy for a bake this small), and on GL itself.  brick,
+    tiles and animated_pulse differed on GL in the last bit until the numpy
+    namespace's where kept a one-point ramp's colour in float32 (it carried
+    float64 onwards)."""
     gl_or_skip()
     for path in STDLIB:
         prog = compile_paths([str(path)]).program
         if prog is None or len(prog.materials) != 1:
             continue
         (m,) = prog.materials
-        s = BakeSettings(width=64, height=64)
+        s = BakeSettings(width=width, height=height)
         try:
             want = bake_array(m, s)
         except MatcError:
             continue        # reads what the default context lacks (a bitmap)
-        got = bake_array(m, dataclasses.replace(s, engine="gl"))
-        assert np.array_equal(bits(got), bits(want)), path.name
-
-
-@pytest.mark.gl
-def test_stdlib_bakes_with_auto_as_with_numpy():
-    gl_or_skip()
-    for path in STDLIB:
-        prog = compile_paths([str(path)]).program
-        if prog is None or len(prog.materials) != 1:
-            continue
-        (m,) = prog.materials
-        s = BakeSettings(width=24, height=16)
-        try:
-            want = bake_array(m, s)
-        except MatcError:
-            continue        # reads what the default context lacks (a bitmap)
-        got = bake_array(m, dataclasses.replace(s, engine="auto"))
+        got = bake_array(m, dataclasses.replace(s, engine=engine))
         assert np.array_equal(bits(got), bits(want)), path.name
 
 

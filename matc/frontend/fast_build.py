@@ -1,8 +1,8 @@
 """The syntax tree of a text without a syntax error, built in one tight loop.
 
-matc.frontend.fast_parse runs Lark's LALR table with Lark's tokens and
-Lark's tree callbacks; this module runs the same table with the same
-terminals (the lexer's one compiled regular expression, its keywords, its
+Lark's own parse runs its LALR table with Lark's tokens and its tree
+callbacks (matc.frontend.parser._Build); this module runs the same table
+with the same terminals (the lexer's one compiled regular expression, its keywords, its
 line and column counting) but builds matc.frontend.ast nodes directly: a
 token is a plain tuple, not a lark Token; a reduction filters its children
 by the plan Lark's own tree builder holds for that rule (which children it
@@ -60,15 +60,21 @@ class _Ramp(tuple):
     __slots__ = ()
 
 
+def _compiled_of(p) -> "_Compiled":
+    """What this module reads of the Lark parser of ``p`` (a _Parser), made
+    once and kept on it; Unclean where its shape is not one this loop runs."""
+    if p.fast is None:
+        p.fast = _compile(p) or False
+    if p.fast is False:
+        raise Unclean()
+    return p.fast
+
+
 def parse_clean(p, text: str, file: str, first_line: int = 1):
     """(the declarations, the comments) of ``text`` as matc.frontend.parser
     builds them with the Lark parser of ``p`` (a _Parser), lines counted
     from ``first_line``; raises Unclean where Lark must parse it."""
-    c = p.fast
-    if c is None:
-        c = p.fast = _compile(p) or False
-    if c is False:
-        raise Unclean()
+    c = _compiled_of(p)
     comments: list = []
     try:
         return _run(c, _tokens(c, p.nesting, text, file, first_line, comments), file), comments
@@ -325,11 +331,7 @@ def same_code(p, text: str, other: str) -> bool:
     them (types, the nesting watch's retyping included, and texts, in
     order) and the same comments (trailing blanks aside); read in step, so
     the first difference ends it.  Raises Unclean where parse_clean would."""
-    c = p.fast
-    if c is None:
-        c = p.fast = _compile(p) or False
-    if c is False:
-        raise Unclean()
+    c = _compiled_of(p)
     ca: list = []
     cb: list = []
     for x, y in zip_longest(_tokens(c, p.nesting, text, "", 1, ca), _tokens(c, p.nesting, other, "", 1, cb)):
@@ -344,11 +346,7 @@ def lex_clean(p, text: str) -> list:
     ``Lark.lex(text, dont_ignore=True)`` gives outside a parse (keywords
     retyped, no nesting watch), for the formatter.  Raises Unclean at a
     character no terminal takes."""
-    c = p.fast
-    if c is None:
-        c = p.fast = _compile(p) or False
-    if c is False:
-        raise Unclean()
+    c = _compiled_of(p)
     match, keywords, newline_types = c.match, c.keywords, c.newline_types
     line, line_start, pos, n, out = 1, 0, 0, len(text), []
     while pos < n:
