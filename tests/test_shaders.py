@@ -110,13 +110,21 @@ def test_vulkan_noise_tables_are_indexed_in_place(tmp_path):
 
 # --------------------------------------------------------------------------- every target, end to end
 
-def _check_every_target(program, label="color", side="front", context=None):
+def _check_every_target(program, label="color", side="front", context=None, stages_back=True):
+    """Every target and stage of ``program`` made and checked; its HLSL
+    compiled back by glslang's HLSL front end: the function form's always,
+    the fragment and compute stages' where ``stages_back`` (their material
+    functions are the function form's; what differs is the entry point
+    around them, which one material with a scene and the random graphs
+    compile back: glslang's HLSL front end takes ~0.5 CPU s a shader)."""
     kw = dict(output=label, side=side, context=context)
     for stage in ("fragment", "compute"):
         res = emit_shader(program, "spirv", stage=stage, **kw)      # spirv-val has accepted it (tools.run)
         assert res.output[:4] == SPIRV_MAGIC
         hlsl = emit_shader(program, "hlsl", stage=stage, **kw).output.decode()
-        assert_hlsl_compiles(hlsl, {"fragment": "frag", "compute": "comp"}[stage])
+        assert "void main(" in hlsl or "void frag_main(" in hlsl or "void comp_main(" in hlsl, hlsl[-2000:]
+        if stages_back:
+            assert_hlsl_compiles(hlsl, {"fragment": "frag", "compute": "comp"}[stage])
         assert_msl_parses(emit_shader(program, "msl", stage=stage, **kw).output.decode(), None)
     compiled = set()
     for model in ("5.0", "6.0"):
@@ -196,7 +204,7 @@ def test_vulkan_pins_what_the_wgsl_pins_and_opengl_keeps_its_text():
 @pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
 def test_every_target_for_every_stdlib_material(path):
     need("glslangValidator", "spirv-val", "spirv-cross")
-    _check_every_target(_program(path))
+    _check_every_target(_program(path), stages_back=False)
 
 
 @pytest.mark.slow
