@@ -340,15 +340,15 @@ def same_code(p, text: str, other: str) -> bool:
     return sorted(x.text.rstrip() for x in ca) == sorted(x.text for x in cb)
 
 
-def lex_clean(p, text: str) -> list:
+def lex_clean(p, text: str, line: int = 1) -> list:
     """Every token of ``text``, white space and comments included, as
     (type, text, line, column, end line, end column): what
     ``Lark.lex(text, dont_ignore=True)`` gives outside a parse (keywords
-    retyped, no nesting watch), for the formatter.  Raises Unclean at a
-    character no terminal takes."""
+    retyped, no nesting watch), for the formatter; lines counted from
+    ``line``.  Raises Unclean at a character no terminal takes."""
     c = _compiled_of(p)
     match, keywords, newline_types = c.match, c.keywords, c.newline_types
-    line, line_start, pos, n, out = 1, 0, 0, len(text), []
+    line_start, pos, n, out = 0, 0, len(text), []
     while pos < n:
         m = match(text, pos)
         if m is None:

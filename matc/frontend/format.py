@@ -158,9 +158,10 @@ def _shape(e, out: list):
     return out
 
 
-def _format(text: str, path: str, chunks=None, parsed=None, tree: bool = True):
+def _format(text: str, path: str, chunks=None, parsed=None, tree: bool = True, line: int = 1):
     """(the layout, its parse); ``parsed``: the parse of ``text``, where the
-    caller has it; ``tree``: False where the caller does not need the
+    caller has it, its lines counted from ``line`` (where the text starts
+    in its file; a parse of the layout counts from 1); ``tree``: False where the caller does not need the
     layout's parse (then it may be None)."""
     from matc.frontend.parser import parse, same_code
     from matc.frontend.chunks import parse_chunked
@@ -171,7 +172,7 @@ def _format(text: str, path: str, chunks=None, parsed=None, tree: bool = True):
     if diags or module is None:
         raise MatcError(diags or [diag("E100", f"{path} cannot be parsed")])
     try:
-        lay = _Layout(text, module)
+        lay = _Layout(text, module, line)
         lay.collect()
         lay.attach()
         result = lay.render()

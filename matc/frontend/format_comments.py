@@ -46,9 +46,12 @@ class _Box:
 class CommentPlacement:
     """The tokens of one file, the anchors of its tree and its comments' places."""
 
-    def __init__(self, text: str, module: A.Module):
+    def __init__(self, text: str, module: A.Module, line: int = 1):
         self.text = text
         self.module = module
+        # the line the text starts at in its file: a declaration laid out
+        # alone (matc.frontend.format_pieces) keeps its tree's spans, not a copy moved to line 1
+        self.base = line
         self.lines = text.split("\n")
         self.toks: list[_Tok] = []
         self.comment_toks: list[tuple[int, A.Comment]] = []   # (index of the next code token, comment)
@@ -76,7 +79,7 @@ class CommentPlacement:
         from matc.frontend.parser import lex_layout
         pending: list[A.Comment] = []
         toks, new, start_at, end_at = self.toks, tuple.__new__, self.start_at, self.end_at
-        for type_, value, line, col, end_line, end_col in lex_layout(self.text):
+        for type_, value, line, col, end_line, end_col in lex_layout(self.text, self.base):
             if type_ == "WS":
                 continue
             if type_ == "COMMENT":
@@ -308,5 +311,5 @@ class CommentPlacement:
 
     def src(self, span) -> str:
         """Source text of a one-line span, verbatim."""
-        return self.lines[span.line - 1][span.col - 1:span.end_col - 1]
+        return self.lines[span.line - self.base][span.col - 1:span.end_col - 1]
 

@@ -117,23 +117,24 @@ def format_pieces(text: str, path: str, chunks=None, cache: Optional[PieceCache]
     chosen = [(k, p) for k, p in enumerate(pieces)
               if lines is None or (p.first_line <= lines[1] and lines[0] <= p.last_line)]
     trees = {p.text: (module.items[k], p) for k, p in chosen}
+    comment_lines = [c.span.line for c in module.comments]
     laid = run_deep((cache or PieceCache()).laid_out, path, [p.text for _, p in chosen],
-                    lambda t: _laid_out(t, path, _piece_module(module, *trees[t])))
+                    lambda t: _laid_out(t, path, *_piece_module(module, comment_lines, *trees[t])))
     return [(p, separator(p, k) + new) for (k, p), new in zip(chosen, laid)]
 
 
-def _piece_module(module: A.Module, item, piece: Piece) -> A.Module:
-    """The parse of the piece's text without its leading empty lines, made
-    from the file's (its declaration and the comments on its lines, moved up):
-    a piece's text parses alone to just that, as the file is cut only between
-    declarations, where the parser's state is the one a text starts in
-    (matc.frontend.chunks); moving a tree costs about half its parse."""
-    from matc.frontend.chunks import moved_tree
+def _piece_module(module: A.Module, comment_lines: list, item, piece: Piece) -> tuple[A.Module, int]:
+    """(the parse of the piece's text without its leading empty lines, the
+    line that text starts at in the file), made from the file's (``comment_lines``:
+    its comments' lines, in order): its
+    declaration and the comments on its lines.  A piece's text parses alone
+    to just that, spans aside, as the file is cut only between declarations,
+    where the parser's state is the one a text starts in
+    (matc.frontend.chunks); the layout reads its lines from where the text
+    starts, so the tree is not copied to line 1 (that cost a quarter of the layout)."""
     first = piece.first_line + len(piece.text) - len(piece.text.lstrip("\n"))
-    lines = [c.span.line for c in module.comments]
-    a, b = bisect.bisect_left(lines, first), bisect.bisect_right(lines, piece.last_line)
-    shift = 1 - first
-    return A.Module(module.path, moved_tree([item], shift), moved_tree(module.comments[a:b], shift))
+    a, b = bisect.bisect_left(comment_lines, first), bisect.bisect_right(comment_lines, piece.last_line)
+    return A.Module(module.path, [item], module.comments[a:b]), first
 
 
 def format_by_pieces(text: str, path: str = "<input>", chunks=None, cache: Optional[PieceCache] = None) -> str:
@@ -150,12 +151,12 @@ def _parsed(text: str, path: str, chunks) -> A.Module:
     return module
 
 
-def _laid_out(piece: str, path: str, module: A.Module) -> str:
+def _laid_out(piece: str, path: str, module: A.Module, line: int) -> str:
     """One piece's layout, on the deep thread already running (format_source
     would start another); ``module``: the parse of the piece's text without
-    its leading empty lines."""
+    its leading empty lines, which starts at ``line``."""
     from matc.frontend.format import _format
     # Without its leading empty lines (the layout drops them: the separator
     # stands for them) a piece already laid out is its own layout, which
     # _format does not parse again to check.
-    return _format(piece.lstrip("\n"), path, parsed=module)[0]
+    return _format(piece.lstrip("\n"), path, parsed=module, line=line)[0]

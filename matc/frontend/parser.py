@@ -400,16 +400,18 @@ def lex(text: str, *, partial: bool = False) -> list:
             return toks
 
 
-def lex_layout(text: str) -> list:
+def lex_layout(text: str, line: int = 1) -> list:
     """Every token of ``text`` as lex() gives them, as (type, text, line,
     column, end line, end column) tuples: the formatter's, without a lark
-    Token each.  Raises lark's UnexpectedInput as lex() does."""
+    Token each; lines counted from ``line`` (where the text starts in its file).
+    Raises lark's UnexpectedInput as lex() does."""
     from matc.frontend.fast_build import lex_clean
     with _in_use() as p:
         try:
-            return lex_clean(p, text)
+            return lex_clean(p, text, line)
         except Unclean:
-            return [(t.type, str(t), t.line, t.column, t.end_line, t.end_column)
+            d = line - 1
+            return [(t.type, str(t), t.line + d, t.column, t.end_line + d, t.end_column)
                     for t in p.lark.lex(text, dont_ignore=True)]
 
 
