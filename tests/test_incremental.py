@@ -160,6 +160,30 @@ def test_an_edit_relints_only_the_material_it_touched_and_moves_the_others(tmp_p
     assert s.lowered == 61 and key(got) == key(lsp_lint(edited.replace("x * c", "x * c * 2"), path))
 
 
+def test_a_format_after_a_lint_lays_out_the_lints_parse_and_parses_nothing(tmp_path):
+    from matc.frontend.format import format_source
+    from matc.frontend.format_pieces import PieceCache
+    from matc.lsp.lint_worker import laid_out
+    path, s, cache = str(tmp_path / "big.mat"), Session(), PieceCache()
+    text = big(30).replace("x * c", "x*c  # tint").replace("a * 3)\n}\n\n", "a * 3)\n}\n# next\n\n\n")
+    text = text.replace("    unused7 = 1\n", "    unused7=1\n\n\n")
+    with s.active():
+        lsp_lint(text, path)
+    s.chunks.parsed = 0
+    with s.active():
+        got = laid_out(text, path, s.chunks, cache, None)
+    assert s.chunks.parsed == 0
+    assert "".join(new for _, _, new in got) == format_source(text, path)
+    lines = text.split("\n")
+    m7 = lines.index("material m7 {") + 1
+    with s.active():
+        got = laid_out(text, path, s.chunks, cache, [m7 + 1, m7 + 1])
+    assert [(a, b) for a, b, _ in got] == [(m7 - 3, lines.index("    unused7=1") + 5)]
+    assert "    unused7 = 1\n\n    output" in got[0][2] and s.chunks.parsed == 0
+    with s.active():
+        assert laid_out(text.replace("a * 3", "a *"), path, s.chunks, cache, None) is None
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_a_session_lints_random_edit_sequences_as_matc_lint_does(seed, tmp_path):
     rng, s = random.Random(seed), Session()

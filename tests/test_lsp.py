@@ -172,6 +172,26 @@ def _applied(text: str, edits) -> str:
     return text
 
 
+async def test_formatting_a_file_of_materials_and_comments_is_matc_fmt_edit_by_edit(client, workdir):
+    path = workdir / "many.mat"
+    text = ("# header\n\nfn tint(x, c) = x*c  # after tint\n\n# about m0\nmaterial m0 {\n    a = 1\n"
+            "    output color(front: a)\n}\n" + "".join(
+                f"\n# about m{i}\n\nmaterial m{i} {{\n    a = tint({i}, 2)  # on a\n\n\n    # above the output\n"
+                f"    output color(front: a)\n}}\n" for i in range(1, 6)) + "# footer\n")
+    text = text.replace("tint(3, 2)", "tint( 3,2 )")       # two pieces laid out differently, the rest as they are
+    await open_doc(client, path, text)
+    doc = T.TextDocumentIdentifier(uri(path))
+    edits = await client.text_document_formatting_async(T.DocumentFormattingParams(doc, T.FormattingOptions(4, True)))
+    whole = format_source(text, str(path))
+    assert _applied(text, edits) == whole
+    # one edit per declaration that changes (tint's x*c, each of m1..m5's blank lines), none for m0
+    assert [(e.range.start.line, e.range.end.line) for e in edits] == [(0, 3)] + [(9 + 10 * i, 19 + 10 * i)
+                                                                              for i in range(4)] + [(49, 60)]
+    edit(client, uri(path), 2, (0, 0), (text.count("\n"), 0), whole)
+    assert list(await client.text_document_formatting_async(
+        T.DocumentFormattingParams(doc, T.FormattingOptions(4, True)))) == []
+
+
 async def test_range_and_on_type_formatting_are_matc_fmt_of_the_range(client, workdir):
     path = workdir / "ranged.mat"
     text = ('import "lib.mat"\nimport "lib2.mat"\n\n# on tint\nfn tint(x) = x * 2\n\n\n'

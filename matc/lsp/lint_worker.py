@@ -7,7 +7,8 @@ at once and answer a hover or a shutdown meanwhile (the parser's state is per
 process, and a lint holds no lock the server needs).  A process keeps what
 it analysed of each document, so stale work is stopped by a message, at the
 next declaration, not by killing the process (the server kills it only when
-it does not stop soon).
+it does not stop soon).  It formats a document too (the "format" job), from
+the parse its last lint of that text kept.
 """
 from __future__ import annotations
 
@@ -78,6 +79,22 @@ def _on_imports(diags, text: str, path: str) -> list:
     return out
 
 
+def laid_out(text: str, path: str, chunks, cache, lines) -> list:
+    """[first line, last line, what matc fmt's layout of the whole text makes
+    of those lines] of each declaration's piece, or of those with a line in
+    ``lines`` (first, last: 1-based; None: all), matc.frontend.format_pieces;
+    None where the text does not parse (matc fmt leaves it as it is).  The
+    parse is the one the last lint of the text made (``chunks``, the
+    session's), not made again: it was 40 % of a formatting request."""
+    from matc.diagnostics import MatcError
+    from matc.frontend.format_pieces import format_pieces
+    try:
+        got = format_pieces(text, path, chunks, cache, tuple(lines) if lines else None)
+    except MatcError:
+        return None
+    return [[p.first_line, p.last_line, new] for p, new in got]
+
+
 #: What a process lints once before its first job (see _warm_up).
 _WARM_UP = ('fn tint(x, c) = x * c\nmaterial warm_up {\n    uv = geometry("map_u", "map_v", "")\n'
             '    n = noise(perlin, uv * 8)\n    b = tint(n, rgb(1 / 10, 0.5, 0.25))\n'
@@ -97,16 +114,38 @@ def _warm_up() -> None:
         pass
 
 
+def _answer(job: dict, session, pieces, cancelled: bool) -> dict:
+    """The reply to a lint or format job (see main), done in the session."""
+    from matc.frontend.incremental import Cancelled
+    job_id = job.get("id")
+    try:
+        with session.active():
+            if cancelled:
+                session.cancel()
+            if "format" in job:
+                return {"id": job_id, "pieces": laid_out(job["text"], job["path"], session.chunks, pieces,
+                                                         job["format"])}
+            return {"id": job_id, "diagnostics": [encode(d) for d in lint(job["text"], job["path"])]}
+    except Cancelled:
+        return {"id": job_id, "cancelled": True}
+    except Exception as e:          # said to the server, which logs it; the process goes on
+        import traceback
+        return {"id": job_id, "error": f"{type(e).__name__}: {e}", "trace": traceback.format_exc()}
+
+
 def main() -> None:
     """Jobs, one JSON line each: {"id", "text", "path"} is answered with
     {"id", "diagnostics"} (or {"id", "error"}, or {"id", "cancelled": true}
-    when {"cancel": id} came before it was done); {"forget": path} drops what
-    is kept of a closed document and is not answered.  What is kept between
+    when {"cancel": id} came before it was done); {"id", "text", "path",
+    "format": lines or null} with {"id", "pieces"} (see laid_out);
+    {"forget": path} drops what is kept of a closed document and is not
+    answered.  What is kept between
     jobs (matc.frontend.incremental.Session) makes a lint after an edit
     re-parse and re-lint only what the edit touched."""
     import queue
     import threading
-    from matc.frontend.incremental import Cancelled, Session
+    from matc.frontend.format_pieces import PieceCache
+    from matc.frontend.incremental import Session
     from matc.system import collector
     _warm_up()      # before tune(): what it loads is left out of collections
     collector.tune()
@@ -114,6 +153,7 @@ def main() -> None:
     out = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
     sys.stdout = sys.stderr
     session, jobs, cancelled, running = Session(), queue.Queue(), set(), [None]
+    pieces = PieceCache()       # each document's declarations as laid out last (a "format" job)
 
     def read():     # a thread: a cancel must be seen while a lint runs
         try:
@@ -136,18 +176,10 @@ def main() -> None:
     while (job := jobs.get()) is not None:
         if "forget" in job:
             session.forget(job["forget"])
+            pieces.forget(job["forget"])
             continue
         running[0] = job_id = job.get("id")
-        try:
-            with session.active():
-                if job_id in cancelled or not reading.is_alive():
-                    session.cancel()
-                reply = {"id": job_id, "diagnostics": [encode(d) for d in lint(job["text"], job["path"])]}
-        except Cancelled:
-            reply = {"id": job_id, "cancelled": True}
-        except Exception as e:          # said to the server, which logs it; the process goes on
-            import traceback
-            reply = {"id": job_id, "error": f"{type(e).__name__}: {e}", "trace": traceback.format_exc()}
+        reply = _answer(job, session, pieces, job_id in cancelled or not reading.is_alive())
         running[0] = None
         cancelled.discard(job_id)
         try:

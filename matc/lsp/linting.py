@@ -6,7 +6,8 @@ that linted it last when that one is free.  A lint whose task is cancelled
 (a newer version came, the document closed) is told to stop; the process
 stops at its next declaration and is used again, or is killed when it does
 not stop within STOP_S.  Two documents lint at once on two processes, and
-the server answers meanwhile.
+the server answers meanwhile.  A document is formatted by the process that
+linted it last too: that one has its parse.
 """
 from __future__ import annotations
 
@@ -73,12 +74,13 @@ class Linters:
             except OSError as e:
                 log.warning("no lint process (%s): lints run in the server", e)
 
-    async def _acquire(self, path: str) -> _Worker:
+    async def _acquire(self, path: str, mine_only: bool = False) -> _Worker:
         """A free process, the one that linted ``path`` last if it is free (or
-        only stopping a lint of it); a new one while there are fewer than size."""
+        only stopping a lint of it); a new one while there are fewer than size.
+        ``mine_only``: the one that linted it last, free or not, where there is one."""
         mine = self.last.get(path)
         free = [w for w in self.workers if not w.lock.locked()]
-        w = mine if mine is not None and (mine in free or mine.stopping == path) else None
+        w = mine if mine is not None and (mine_only or mine in free or mine.stopping == path) else None
         if w is None and free:
             w = free[0]
         if w is None and len(self.workers) < self.size:
@@ -93,15 +95,31 @@ class Linters:
         """matc lint's diagnostics of the text (matc.lsp.lint_worker.lint);
         ``in_server`` (an awaitable function of text and path) lints where no
         process can be started (a frozen interpreter, a sandbox)."""
-        try:
-            w = await self._acquire(path)
-        except OSError:
+        reply = await self._job({"text": text, "path": path}, path, False)
+        if reply is None:
             return await in_server(text, path)
+        return [decode(d) for d in reply["diagnostics"]]
+
+    async def format(self, text: str, path: str, lines, in_server):
+        """matc.lsp.lint_worker.laid_out of the text, in the process that
+        linted it last, which has its parse; ``in_server`` (an awaitable
+        function of text, path and lines) where no process can be started."""
+        reply = await self._job({"text": text, "path": path, "format": lines}, path, True)
+        if reply is None:
+            return await in_server(text, path, lines)
+        return reply["pieces"]
+
+    async def _job(self, message: dict, path: str, mine_only: bool) -> Optional[dict]:
+        """The reply of a process to the job; None where none can be started."""
+        try:
+            w = await self._acquire(path, mine_only)
+        except OSError:
+            return None
         job_id = next(self.ids)
         handed_on = False
         try:
             self.last[path] = w
-            w.send({"id": job_id, "text": text, "path": path})
+            w.send({"id": job_id, **message})
             await w.proc.stdin.drain()
             reply = await w.reply(job_id)
         except asyncio.CancelledError:
@@ -117,7 +135,7 @@ class Linters:
             raise LintFailed(f"the lint process ended (exit status {await w.proc.wait()})")
         if "error" in reply:
             raise LintFailed(reply.get("trace") or reply["error"])
-        return [decode(d) for d in reply["diagnostics"]]
+        return reply
 
     def _stop(self, w: _Worker, job_id, path: str) -> bool:
         """Tell the process to stop the job; a task waits for it to (and

@@ -483,29 +483,32 @@ async def semantic_tokens(ls: MatcServer, params: T.SemanticTokensParams):
 @server.feature(T.TEXT_DOCUMENT_FORMATTING)
 @guarded("formatting")
 async def formatting(ls: MatcServer, params: T.DocumentFormattingParams):
-    def work():
-        st = _source_state(ls, params.text_document.uri)
-        return st and formats.document_edits(st, _whole(st))
-    return await ls.on_worker(work)
+    return await _format(ls, params.text_document.uri, None)
 
 
 @server.feature(T.TEXT_DOCUMENT_RANGE_FORMATTING)
 @guarded("rangeFormatting")
 async def range_formatting(ls: MatcServer, params: T.DocumentRangeFormattingParams):
-    def work():
-        st = _source_state(ls, params.text_document.uri)
-        return st and formats.range_edits(st, params.range.start.line, params.range.end.line)
-    return await ls.on_worker(work)
+    return await _format(ls, params.text_document.uri, formats.lines_of(params.range.start.line, params.range.end.line))
 
 
 @server.feature(T.TEXT_DOCUMENT_ON_TYPE_FORMATTING,
                 T.DocumentOnTypeFormattingOptions(first_trigger_character=formats.ON_TYPE))
 @guarded("onTypeFormatting")
 async def on_type_formatting(ls: MatcServer, params: T.DocumentOnTypeFormattingParams):
-    def work():
-        st = _source_state(ls, params.text_document.uri)
-        return st and formats.range_edits(st, params.position.line, params.position.line)
-    return await ls.on_worker(work)
+    return await _format(ls, params.text_document.uri, formats.lines_of(params.position.line, params.position.line))
+
+
+async def _format(ls: MatcServer, uri: str, lines):
+    """The edits of the lines (all: None) of the document, laid out by the
+    lint process that has its parse (an open one), or on the worker thread."""
+    st = await ls.on_worker(_source_state, ls, uri)
+    if st is None:
+        return None
+    if not st.kept:
+        return await ls.on_worker(lambda: formats.edits(st, formats.in_server(st, lines)))
+    got = await ls.linters.format(st.text, st.path, lines, lambda *_: ls.on_worker(formats.in_server, st, lines))
+    return formats.edits(st, got)
 
 
 def _whole(st: State) -> T.Range:
