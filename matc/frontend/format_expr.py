@@ -11,6 +11,7 @@ from matc.frontend.format_comments import CommentPlacement
 WIDTH = 100
 MATRIX_ITEMS = 16
 INDENT = "    "
+_UNKNOWN = object()     # a node's flat width not yet known (None: it has none)
 
 
 class ExprLayout(CommentPlacement):
@@ -27,18 +28,34 @@ class ExprLayout(CommentPlacement):
         """The width of ``e`` on one line, or None where it cannot be on one
         line (a comment inside, a ramp block with points, a matrix)."""
         memo = self.flat_cache
-        if id(e) in memo:
-            return memo[id(e)]
-        stack = [(e, False)]
+        got = memo.get(id(e), _UNKNOWN)
+        if got is not _UNKNOWN:
+            return got
+        # (node, None) on first sight, (node, its children) once they are pushed;
+        # exact types, not isinstance chains: this runs for every node of a file
+        stack: list = [(e, None)]
+        pop, push = stack.pop, stack.append
         while stack:
-            x, kids_done = stack.pop()
-            if id(x) in memo:
+            x, kids = pop()
+            if kids is not None:
+                memo[id(x)] = self._len_of(x, [memo[id(k)] for k in kids])
                 continue
-            if kids_done:
-                memo[id(x)] = self._len_of(x)
-                continue
-            stack.append((x, True))
-            stack.extend((k, False) for k in self._flat_kids(x) if id(k) not in memo)
+            t = type(x)
+            if t is A.Name:
+                memo[id(x)] = len(x.id)
+            elif t is A.Number or t is A.HexColor:
+                memo[id(x)] = len(x.text)
+            elif t is A.String:
+                memo[id(x)] = x.span.end_col - x.span.col
+            elif id(x) not in memo:
+                kids = self._flat_kids(x, t)
+                if kids is None:
+                    memo[id(x)] = None
+                    continue
+                push((x, kids))
+                for k in kids:
+                    if id(k) not in memo:
+                        push((k, None))
         return memo[id(e)]
 
     def _breakable(self, e) -> bool:
@@ -50,48 +67,38 @@ class ExprLayout(CommentPlacement):
                 e.block is not None and (bool(e.block) or ("block", id(e)) in self.forced))
         return False
 
-    def _flat_kids(self, e) -> list:
-        if isinstance(e, A.Paren):
-            return [e.inner]
-        if isinstance(e, A.Neg):
-            return [e.operand]
-        if isinstance(e, A.BinOp):
-            return [e.left, e.right]
-        if self._breakable(e):
-            return []
-        if isinstance(e, A.ListExpr):
-            return e.items
-        if isinstance(e, A.Call):
-            return [a.value for a in e.args]
-        return []
-
-    def _len_of(self, e) -> Optional[int]:
-        """flat_len of ``e``, its children's already known."""
-        memo = self.flat_cache
-        if isinstance(e, (A.Number, A.HexColor)):
-            return len(e.text)
-        if isinstance(e, A.String):
-            return e.span.end_col - e.span.col
-        if isinstance(e, A.Name):
-            return len(e.id)
+    def _flat_kids(self, e, t):
+        """The children of ``e`` (of type ``t``, not an atom) its flat width
+        is made of; None where it can never be on one line."""
+        if t is A.BinOp:
+            return (e.left, e.right)
+        if t is A.Paren:
+            return (e.inner,)
+        if t is A.Neg:
+            return (e.operand,)
+        if t is not A.ListExpr and t is not A.Call:
+            raise AssertionError(t)
         if self._breakable(e):
             return None
-        if isinstance(e, (A.Paren, A.Neg, A.BinOp, A.ListExpr, A.Call)):
-            kids = [memo[id(k)] for k in self._flat_kids(e)]
-            if any(k is None for k in kids):
-                return None
-            if isinstance(e, A.Paren):
-                return kids[0] + 2
-            if isinstance(e, A.Neg):
-                return kids[0] + 1
-            if isinstance(e, A.BinOp):
-                return kids[0] + kids[1] + len(e.op) + 2
-            commas = 2 * max(len(kids) - 1, 0)
-            if isinstance(e, A.ListExpr):
-                return 2 + sum(kids) + commas
-            keywords = sum(len(a.keyword) + 2 for a in e.args if a.keyword)
-            return len(e.func) + 2 + sum(kids) + commas + keywords + (3 if e.block is not None else 0)
-        raise AssertionError(type(e))
+        return e.items if t is A.ListExpr else [a.value for a in e.args]
+
+    @staticmethod
+    def _len_of(e, kids: list) -> Optional[int]:
+        """flat_len of ``e``, from its children's (``kids``)."""
+        if None in kids:
+            return None
+        t = type(e)
+        if t is A.BinOp:
+            return kids[0] + kids[1] + len(e.op) + 2
+        if t is A.Paren:
+            return kids[0] + 2
+        if t is A.Neg:
+            return kids[0] + 1
+        commas = 2 * max(len(kids) - 1, 0)
+        if t is A.ListExpr:
+            return 2 + sum(kids) + commas
+        keywords = sum(len(a.keyword) + 2 for a in e.args if a.keyword)
+        return len(e.func) + 2 + sum(kids) + commas + keywords + (3 if e.block is not None else 0)
 
     def arg_flat_len(self, a: A.Arg) -> Optional[int]:
         n = self.flat_len(a.value)
@@ -101,38 +108,45 @@ class ExprLayout(CommentPlacement):
         """``e`` on one line (flat_len(e) must not be None), in one pass."""
         out: list[str] = []
         stack: list = [e]
+        pop, push, write = stack.pop, stack.append, out.append
         while stack:
-            x = stack.pop()
-            if isinstance(x, str):
-                out.append(x)
-            elif isinstance(x, (A.Number, A.HexColor)):
-                out.append(x.text)
-            elif isinstance(x, A.String):
-                out.append(self.src(x.span))
-            elif isinstance(x, A.Name):
-                out.append(x.id)
-            elif isinstance(x, A.Paren):
-                stack += [")", x.inner, "("]
-            elif isinstance(x, A.Neg):
-                stack += [x.operand, "-"]
-            elif isinstance(x, A.BinOp):
+            x = pop()
+            t = type(x)
+            if t is str:
+                write(x)
+            elif t is A.Name:
+                write(x.id)
+            elif t is A.Number or t is A.HexColor:
+                write(x.text)
+            elif t is A.BinOp:
                 stack += [x.right, f" {x.op} ", x.left]
-            elif isinstance(x, A.Arg):
-                stack.append(x.value)
+            elif t is A.Arg:
+                push(x.value)
                 if x.keyword:
-                    stack.append(f"{x.keyword}: ")
+                    push(f"{x.keyword}: ")
+            elif t is A.String:
+                write(self.src(x.span))
+            elif t is A.Paren:
+                stack += [")", x.inner, "("]
+            elif t is A.Neg:
+                stack += [x.operand, "-"]
             else:
-                items = x.items if isinstance(x, A.ListExpr) else x.args
-                opener, closer = ("[", "]") if isinstance(x, A.ListExpr) else (x.func + "(", ")")
-                if isinstance(x, A.Call) and x.block is not None:
-                    closer += " {}"
-                stack.append(closer)
-                for k in range(len(items) - 1, -1, -1):
-                    stack.append(items[k])
-                    if k:
-                        stack.append(", ")
-                stack.append(opener)
+                self._push_items(x, stack)
         return "".join(out)
+
+    @staticmethod
+    def _push_items(x, stack: list):
+        """A list's or call's brackets and items, onto flat's stack (last first)."""
+        items = x.items if isinstance(x, A.ListExpr) else x.args
+        opener, closer = ("[", "]") if isinstance(x, A.ListExpr) else (x.func + "(", ")")
+        if isinstance(x, A.Call) and x.block is not None:
+            closer += " {}"
+        stack.append(closer)
+        for k in range(len(items) - 1, -1, -1):
+            stack.append(items[k])
+            if k:
+                stack.append(", ")
+        stack.append(opener)
 
     def arg_flat(self, a: A.Arg) -> str:
         return self.flat(a)
