@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import bisect
 import heapq
-from dataclasses import dataclass, field
 from typing import NamedTuple, Optional
 
 from matc.diagnostics import new_span
@@ -35,12 +34,14 @@ class _Anchor(NamedTuple):
     depth: int
 
 
-@dataclass
 class _Box:
-    """Comments attached to one anchor or container."""
-    leading: list = field(default_factory=list)    # (comment, blank_before)
-    trailing: Optional[A.Comment] = None
-    blank_before: bool = False
+    """Comments attached to one anchor or container (one per anchor: slots
+    and a plain __init__, at half a dataclass's default_factory's cost)."""
+    __slots__ = ("leading", "trailing")
+
+    def __init__(self):
+        self.leading: list = []                     # (comment, blank_before)
+        self.trailing: Optional[A.Comment] = None
 
 
 class CommentPlacement:
@@ -67,7 +68,6 @@ class CommentPlacement:
         self.header: dict[tuple, A.Comment] = {}
         self.footer: dict[tuple, list] = {}     # container key -> [(comment, blank_before)]
         self.forced: set = set()               # container keys that must be broken
-        self.children: dict[tuple, list] = {}   # container key -> child nodes, in order
         self.container_of: dict[int, tuple] = {}   # id(anchor node) -> its container key
         self.flat_cache: dict[int, Optional[str]] = {}
         self.start_of: dict[int, int] = {}
@@ -139,25 +139,26 @@ class CommentPlacement:
 
     # ------------------------------------------------------------------ the tree's anchors
     def anchor(self, node, start: int, end: int, depth: int, container: tuple):
-        if end + 1 < len(self.toks) and self.toks[end + 1].value == "," and self.toks[end + 1].type == "COMMA":
-            end += 1
-        a = _Anchor(node, start, end, depth)
+        toks = self.toks
+        if end + 1 < len(toks):
+            after = toks[end + 1]
+            if after.value == "," and after.type == "COMMA":
+                end += 1
+        a = tuple.__new__(_Anchor, (node, start, end, depth))
         self.anchors.append(a)
         self.starts.setdefault(start, []).append(a)
         self.ends.setdefault(end, []).append(a)
-        self.box[id(node)] = _Box()
-        self.start_of[id(node)] = start
-        self.container_of[id(node)] = container
-        self.children.setdefault(container, []).append(node)
+        i = id(node)
+        self.box[i] = _Box()
+        self.start_of[i] = start
+        self.container_of[i] = container
 
     def container(self, key: tuple, open_i: int, close_i: int):
         self.openers[open_i] = key
         self.closers[close_i] = key
-        self.children.setdefault(key, [])
 
     def collect(self):
         file_key = ("file",)
-        self.children[file_key] = []
         for item in self.module.items:
             start = self.idx_start(item.span) - 1 if not isinstance(item, A.ImportDecl) else self.idx_start(item.span) - 1
             end = self.idx_end(item.span)
@@ -188,19 +189,20 @@ class CommentPlacement:
         stack = [e]
         while stack:
             e = stack.pop()
-            if isinstance(e, A.BinOp):
+            t = type(e)     # exact types: syntax nodes have no subclasses
+            if t is A.BinOp:
                 stack += [e.right, e.left]
-            elif isinstance(e, A.Neg):
+            elif t is A.Neg:
                 stack.append(e.operand)
-            elif isinstance(e, A.Paren):
+            elif t is A.Paren:
                 stack.append(e.inner)
-            elif isinstance(e, A.ListExpr):
+            elif t is A.ListExpr:
                 key = ("list", id(e))
                 self.container(key, self.idx_start(e.span), self.idx_end(e.span))
                 for x in e.items:
                     self.anchor(x, self.idx_start(x.span), self.idx_end(x.span), depth, key)
                     self.expr(x, depth + 1)
-            elif isinstance(e, A.Call):
+            elif t is A.Call:
                 open_i = self.idx_start(e.func_span) + 1
                 self.args(("args", id(e)), open_i, e.args, depth)
                 if e.block is not None:
