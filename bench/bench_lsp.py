@@ -2,8 +2,9 @@
 .mat file and a 3 MB VML file (a real server over stdio; the time includes
 the server's debounce, matc.lsp.server.DEBOUNCE_S); and, on the .mat file,
 medians of ROUNDS rounds of: diagnostics after didOpen, after a one-character
-edit in the last material, a hover right after that edit, formatting, and
-diagnostics after a new line near the top (every material below moves); and
+edit in the last material, a hover right after that edit, formatting,
+diagnostics after a new line near the top (every material below moves) and
+then a range format of one line of the last material; and
 a 1 MB file with 10,000 findings: its diagnostics after didOpen, and how long
 hovers in another document take meanwhile.
 
@@ -93,7 +94,7 @@ async def request_time(make) -> float:
 
 
 async def mat_round(client, directory: Path, text: str, r: int, times: dict[str, list[float]]):
-    """Open, one-character edit, hover, formatting, on a fresh document."""
+    """Open, one-character edit, hover, formatting, new line, range format, on a fresh document."""
     lines = text.split("\n")
     last = max(i for i, s in enumerate(lines) if s.startswith("    b0 = "))
     path = directory / f"round{r}.mat"
@@ -129,6 +130,9 @@ async def mat_round(client, directory: Path, text: str, r: int, times: dict[str,
         [T.TextDocumentContentChangePartial(range=T.Range(T.Position(3, 0), T.Position(3, 0)), text="\n")]))
     await asyncio.wait_for(arrived[3].wait(), 600)
     times["newline"].append(stamps[3] - start)
+    times["range"].append(await request_time(lambda: client.text_document_range_formatting_async(
+        T.DocumentRangeFormattingParams(T.TextDocumentIdentifier(uri), T.Range(T.Position(last + 1, 0),
+                                        T.Position(last + 1, 1)), T.FormattingOptions(4, True)))))
     client.text_document_did_close(T.DidCloseTextDocumentParams(T.TextDocumentIdentifier(uri)))
 
 
@@ -184,7 +188,7 @@ async def main(roots: list[Path], mat_only: bool):
     text = big_mat(5000)
     with tempfile.TemporaryDirectory() as d:
         clients = [await server_for(root) for root in roots]
-        times = [{"didOpen": [], "edit": [], "hover": [], "formatting": [], "newline": []} for _ in roots]
+        times = [{"didOpen": [], "edit": [], "hover": [], "formatting": [], "newline": [], "range": []} for _ in roots]
         for r in range(ROUNDS):         # the trees' rounds interleaved: a change of load falls on all
             for k, client in enumerate(clients):
                 await mat_round(client, Path(d), text, r * len(roots) + k, times[k])
