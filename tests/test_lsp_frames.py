@@ -298,6 +298,38 @@ def test_where_no_lint_process_starts_the_server_lints_itself():
         return await linters.lint(text, "s.mat", lambda t, p: asyncio.to_thread(lint, t, p))
     assert [d.code for d in asyncio.run(run())] == ["E104"]
 
+    async def formatted():      # and formats itself
+        return await NoProcesses().format("material s {}\n", "s.mat", None, lambda t, p, lines: asyncio.sleep(0, [t]))
+    assert asyncio.run(formatted()) == ["material s {}\n"]
+
+
+def test_a_lint_process_formats_what_it_linted_from_that_lints_parse():
+    """A format job after a lint job of the same text is answered with matc
+    fmt's layout of each declaration, or of those a range touches, and a
+    text that does not parse with null (that the format parses nothing the
+    lint parsed: tests/test_incremental)."""
+    import sys
+    from matc.frontend.format import format_source
+    text = "".join(f"material m{i} {{a=rgb({i},0,0)\noutput color(front:a)}}\n" for i in range(20))
+    proc = cli_support.start(program=(sys.executable, "-m", "matc.lsp.lint_worker"), stdin=subprocess.PIPE,
+                             stdout=subprocess.PIPE)
+    try:
+        for job in ({"id": 1, "text": text, "path": "/nowhere/f.mat"},
+                    {"id": 2, "text": text, "path": "/nowhere/f.mat", "format": None},
+                    {"id": 3, "text": text, "path": "/nowhere/f.mat", "format": [4, 4]},
+                    {"id": 4, "text": "material m {", "path": "/nowhere/f.mat", "format": None}):
+            proc.stdin.write(json.dumps(job).encode() + b"\n")
+        proc.stdin.flush()
+        replies = [json.loads(proc.stdout.readline()) for _ in range(4)]
+    finally:
+        proc.kill()
+    assert [r["id"] for r in replies] == [1, 2, 3, 4] and "diagnostics" in replies[0]
+    whole = format_source(text, "/nowhere/f.mat")
+    assert "".join(new for _, _, new in replies[1]["pieces"]) == whole
+    # line 4 is m1's second line: m1's piece, with the blank line the whole layout puts before it
+    assert replies[2]["pieces"] == [[3, 4, "\n" + whole.split("\n\n")[1] + "\n"]]
+    assert replies[3]["pieces"] is None
+
 
 @pytest.mark.parametrize("last", [b'{"id": 1, "text": "material', b""])
 def test_a_lint_process_ends_when_the_server_does(last):
