@@ -303,6 +303,29 @@ def test_where_no_lint_process_starts_the_server_lints_itself():
     assert asyncio.run(formatted()) == ["material s {}\n"]
 
 
+def test_a_format_waits_for_the_process_busy_with_its_document_not_for_one_busy_with_another():
+    import asyncio
+    from matc.lsp.linting import Linters, _Worker
+
+    async def run():
+        linters = Linters(size=2)
+        mine, other = _Worker(None), _Worker(None)     # no process needed: none is started or sent to
+        linters.workers, linters.last["a.mat"] = [mine, other], mine
+        await mine.lock.acquire()
+        mine.working = "a.mat"          # linting a.mat: a format of a.mat waits for it, a lint does not
+        waiting = asyncio.ensure_future(linters._acquire("a.mat", wait_for_mine=True))
+        assert await linters._acquire("a.mat") is other
+        other.lock.release()
+        await asyncio.sleep(0)
+        assert not waiting.done()
+        mine.working = None
+        mine.lock.release()
+        assert await asyncio.wait_for(waiting, 60) is mine
+        mine.working = "b.mat"          # busy with another document: a free process formats a.mat
+        assert await asyncio.wait_for(linters._acquire("a.mat", wait_for_mine=True), 60) is other
+    asyncio.run(run())
+
+
 def test_a_lint_process_formats_what_it_linted_from_that_lints_parse():
     """A format job after a lint job of the same text is answered with matc
     fmt's layout of each declaration, or of those a range touches, and a

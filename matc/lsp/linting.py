@@ -38,6 +38,7 @@ class _Worker:
     def __init__(self, proc):
         self.proc, self.lock = proc, asyncio.Lock()
         self.stopping: Optional[str] = None     # the path whose stopped lint it is finishing
+        self.working: Optional[str] = None      # the path of the job it is doing
 
     def send(self, message: dict):
         self.proc.stdin.write(json.dumps(message).encode() + b"\n")
@@ -74,13 +75,15 @@ class Linters:
             except OSError as e:
                 log.warning("no lint process (%s): lints run in the server", e)
 
-    async def _acquire(self, path: str, mine_only: bool = False) -> _Worker:
+    async def _acquire(self, path: str, wait_for_mine: bool = False) -> _Worker:
         """A free process, the one that linted ``path`` last if it is free (or
         only stopping a lint of it); a new one while there are fewer than size.
-        ``mine_only``: the one that linted it last, free or not, where there is one."""
+        ``wait_for_mine``: the one that linted it last also where it is busy with
+        this path (its parse is worth the wait), not with another one."""
         mine = self.last.get(path)
         free = [w for w in self.workers if not w.lock.locked()]
-        w = mine if mine is not None and (mine_only or mine in free or mine.stopping == path) else None
+        ours = mine is not None and (mine in free or mine.stopping == path or (wait_for_mine and mine.working == path))
+        w = mine if ours else None
         if w is None and free:
             w = free[0]
         if w is None and len(self.workers) < self.size:
@@ -109,14 +112,15 @@ class Linters:
             return await in_server(text, path, lines)
         return reply["pieces"]
 
-    async def _job(self, message: dict, path: str, mine_only: bool) -> Optional[dict]:
+    async def _job(self, message: dict, path: str, wait_for_mine: bool) -> Optional[dict]:
         """The reply of a process to the job; None where none can be started."""
         try:
-            w = await self._acquire(path, mine_only)
+            w = await self._acquire(path, wait_for_mine)
         except OSError:
             return None
         job_id = next(self.ids)
         handed_on = False
+        w.working = path
         try:
             self.last[path] = w
             w.send({"id": job_id, **message})
@@ -128,6 +132,7 @@ class Linters:
         except OSError:
             reply = None
         finally:
+            w.working = None
             if not handed_on:
                 w.lock.release()
         if reply is None:
