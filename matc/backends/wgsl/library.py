@@ -23,6 +23,24 @@ def _int_array(name: str, values) -> str:
     return f"var<private> {name}: array<i32, {len(values)}> = array<i32, {len(values)}>(\n    {body});\n"
 
 
+def _packed_perm() -> str:
+    """The permutation four entries a word (entry i: byte i & 3 of word i >> 2)
+    and its reader.  lavapipe fills a private array again for every pass over
+    a work group, before the first read: 64 words are a quarter of the stores
+    of 256, and the shift and mask they add to each read cost less (the
+    2048x2048 bench material's dispatch: ~0.86x the CPU time).  The same
+    integers either way."""
+    assert sorted(nt.PERM) == list(range(256)), "each entry a byte"
+    words = [sum(nt.PERM[4 * w + b] << (8 * b) for b in range(4)) for w in range(64)]
+    rows = [", ".join(f"0x{v:08x}u" for v in words[i:i + 8]) for i in range(0, 64, 8)]
+    body = ",\n    ".join(rows)
+    return ("// private, not const: indexed at run time, a const array is copied into each function that reads it\n"
+            f"var<private> matc_perm4: array<u32, 64> = array<u32, 64>(\n    {body});\n\n"
+            "// matc_perm[i & 255]: Perlin's permutation, the byte of its word.\n"
+            "fn matc_perm(i: i32) -> i32\n{\n    let k = u32(i & 255);\n"
+            "    return i32((matc_perm4[k >> 2u] >> ((k & 3u) * 8u)) & 255u);\n}\n")
+
+
 def _gradient_words() -> str:
     """The gradients as three words, one an axis, two bits a gradient (its
     component + 1): matc_gradient reads a component with a shift and a mask
@@ -42,7 +60,7 @@ def noise_tables() -> str:
     salts = (*nt.POINT_JITTER_SALT, nt.POINT_VALUE_SALT)
     return ("// Noise tables: matc.semantics.noise_tables (Perlin's improved-noise permutation and "
             "gradients).\n"
-            + _int_array("matc_perm", nt.PERM)
+            + _packed_perm()
             + _gradient_words()
             + f"const matc_period: f32 = {wgsl_literal(float(nt.PERIOD))};\n"
             + _int_array("matc_point_salt", salts)

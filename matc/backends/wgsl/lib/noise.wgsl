@@ -8,7 +8,7 @@ fn matc_wrap(x: f32) -> f32
 
 fn matc_hash3(i: i32, j: i32, k: i32) -> i32
 {
-    return matc_perm[(matc_perm[(matc_perm[i & 255] + j) & 255] + k) & 255];
+    return matc_perm(matc_perm(matc_perm(i) + j) + k);
 }
 
 // noise.wrap_cell: cell i (-512 < i < 512) of an axis repeating every p

@@ -45,21 +45,21 @@ fn matc_perlin(p: vec3<f32>, period: vec3<i32>) -> f32
     let j1 = matc_wrap_cell(c.y + 1, period.y);
     let k0 = matc_wrap_cell(c.z, period.z);
     let k1 = matc_wrap_cell(c.z + 1, period.z);
-    let a0 = matc_perm[i0 & 255];
-    let a1 = matc_perm[i1 & 255];
-    let b00 = matc_perm[(a0 + j0) & 255];
-    let b10 = matc_perm[(a1 + j0) & 255];
-    let b01 = matc_perm[(a0 + j1) & 255];
-    let b11 = matc_perm[(a1 + j1) & 255];
+    let a0 = matc_perm(i0);
+    let a1 = matc_perm(i1);
+    let b00 = matc_perm(a0 + j0);
+    let b10 = matc_perm(a1 + j0);
+    let b01 = matc_perm(a0 + j1);
+    let b11 = matc_perm(a1 + j1);
     let g = f - vec3<f32>(1.0);     // the far corners' offsets, f - 1 exactly as f - f32(1)
-    let x0 = matc_lerp1(u, matc_corner(matc_perm[(b00 + k0) & 255], f),
-                        matc_corner(matc_perm[(b10 + k0) & 255], vec3<f32>(g.x, f.y, f.z)));
-    let x1 = matc_lerp1(u, matc_corner(matc_perm[(b01 + k0) & 255], vec3<f32>(f.x, g.y, f.z)),
-                        matc_corner(matc_perm[(b11 + k0) & 255], vec3<f32>(g.x, g.y, f.z)));
-    let x2 = matc_lerp1(u, matc_corner(matc_perm[(b00 + k1) & 255], vec3<f32>(f.x, f.y, g.z)),
-                        matc_corner(matc_perm[(b10 + k1) & 255], vec3<f32>(g.x, f.y, g.z)));
-    let x3 = matc_lerp1(u, matc_corner(matc_perm[(b01 + k1) & 255], vec3<f32>(f.x, g.y, g.z)),
-                        matc_corner(matc_perm[(b11 + k1) & 255], g));
+    let x0 = matc_lerp1(u, matc_corner(matc_perm(b00 + k0), f),
+                        matc_corner(matc_perm(b10 + k0), vec3<f32>(g.x, f.y, f.z)));
+    let x1 = matc_lerp1(u, matc_corner(matc_perm(b01 + k0), vec3<f32>(f.x, g.y, f.z)),
+                        matc_corner(matc_perm(b11 + k0), vec3<f32>(g.x, g.y, f.z)));
+    let x2 = matc_lerp1(u, matc_corner(matc_perm(b00 + k1), vec3<f32>(f.x, f.y, g.z)),
+                        matc_corner(matc_perm(b10 + k1), vec3<f32>(g.x, f.y, g.z)));
+    let x3 = matc_lerp1(u, matc_corner(matc_perm(b01 + k1), vec3<f32>(f.x, g.y, g.z)),
+                        matc_corner(matc_perm(b11 + k1), g));
     let n = matc_lerp1(w, matc_lerp1(v, x0, x1), matc_lerp1(v, x2, x3));
     return clamp(n, -1.0, 1.0);
 }
