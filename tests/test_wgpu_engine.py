@@ -87,6 +87,28 @@ def test_stdlib_on_wgpu_matches_evaluator_and_gl(path, images):
             assert np.array_equal(bits(img), bits(got.reshape(h, w, 3))), "compute and points forms differ"
 
 
+@pytest.mark.parametrize("count", [0, 1, 3, 8])
+def test_the_light_loop_runs_as_many_times_as_there_are_lights(count):
+    """The WGSL light loop tests after its body, inside a test before the
+    first pass (dialect.Wgsl.count_loop): no light, the most there may be
+    (8), and counts between give the evaluator's bits, in both forms (a loop
+    that left early would not; one pass too many reads a light slot the
+    engine fills with zeros, or with 8 lights none: the bound stops it)."""
+    from matc.ir.context import LightSource
+    require_wgpu()
+    from matc.engines.wgpu_compute import bake_image_wgpu
+    lights = tuple(LightSource("point" if k % 2 else "directional", (0.1 * k, 0.3, 0.9 + 0.1 * k),
+                               (0.2 + 0.1 * k, 0.5, 0.3)) for k in range(count))
+    ctx = BakeContext(lights=lights)
+    (m,) = _stdlib(MARBLE).materials
+    w, h = 19, 11
+    pts = plane_points(w, h, context=ctx)
+    got, ref = agree(m, "color", "front", pts, ctx, f"{count} lights")
+    assert np.array_equal(bits(got), bits(ref)), f"{count} lights: not the evaluator's bits"
+    img = bake_image_wgpu(m, "color", "front", width=w, height=h, context=ctx)
+    assert np.array_equal(bits(img), bits(ref.reshape(h, w, 3))), f"{count} lights: the compute form differs"
+
+
 @pytest.mark.parametrize("path", _stdlib_params())
 def test_stdlib_on_wgpu_at_extremes(path, images):
     require_wgpu()

@@ -62,9 +62,11 @@ class Glsl:
         """A local assigned again later (accumulators, a branch's result)."""
         return f"{_LOCALS[kind][0]} {name}" + (f" = {init};" if init else ";")
 
-    def count_loop(self, i: str, bound: str) -> str:
-        """``for`` over ``i`` from 0 while ``bound`` (an expression of ``i``) holds."""
-        return f"for (int {i} = 0; {bound}; {i}++) {{"
+    def count_loop(self, i: str, bound: str) -> tuple[list, list]:
+        """(the lines opening, the lines closing) a loop over ``i`` from 0
+        while ``bound`` (an expression of ``i``) holds; the body goes one
+        level deeper than the loop, inside the opening's last brace."""
+        return [f"for (int {i} = 0; {bound}; {i}++) {{"], ["}"]
 
     # -- expressions ---------------------------------------------------------
     def arithmetic(self, op: str, a, b) -> tuple[str, str]:

@@ -276,8 +276,8 @@ class Recorder:
             self.lines.append(f"{self.indent}{self.lang.mutable('float', acc[-1].text, '0.0')}")
         i = self.name("light")
         uni = self.lang.uniform
-        self.lines.append(f"{self.indent}"
-                          + self.lang.count_loop(i, f"{i} < {uni('matc_light_count')} && {i} < {scene.MAX_LIGHTS}"))
+        opening, closing = self.lang.count_loop(i, f"{i} < {uni('matc_light_count')} && {i} < {scene.MAX_LIGHTS}")
+        self.lines.extend(self.indent + line for line in opening)
         with self.block():
             vec = tuple(self.leaf(f"{uni('matc_light_vector')}[{i}].{c}") for c in "xyz")
             directional = self.leaf(f"{uni('matc_light_vector')}[{i}].w") == 0.0
@@ -287,7 +287,7 @@ class Recorder:
             term = lit(tuple(self.leaf(f"{uni('matc_light_color')}[{i}].{c}") for c in "xyz"), L, att)
             for a, t in zip(acc, term):
                 self.lines.append(f"{self.indent}{a.text} = {a.text} + {self.value(t).text};")
-        self.lines.append(f"{self.indent}}}")
+        self.lines.extend(self.indent + line for line in closing)
         return tuple(acc)
 
     def by_environment(self, uniform, sky, image):

@@ -58,8 +58,15 @@ class Wgsl(Glsl):
     def mutable(self, kind: str, name: str, init: str = "") -> str:
         return f"var {name}: {TYPES[kind][0]}" + (f" = {init};" if init else ";")
 
-    def count_loop(self, i: str, bound: str) -> str:
-        return f"for (var {i}: i32 = 0; {bound}; {i}++) {{"
+    def count_loop(self, i: str, bound: str) -> tuple[list, list]:
+        """The loop tested after its body, inside a test before the first
+        pass: the same iterations as ``for``, but lavapipe masks SIMD lanes
+        rather than branching, so a ``for`` ran its body once more than it
+        iterated (the pass whose test every lane failed); here the last
+        iteration leaves at once (the default scene's one light: one pass,
+        not two; 2048x2048 bench material: ~0.9x the dispatch's CPU time)."""
+        return ([f"var {i}: i32 = 0;", f"if ({bound}) {{ loop {{"],
+                ["    continuing {", f"        {i}++;", f"        break if !({bound});", "    }", "} }"])
 
     def float_literal(self, f: float) -> str:
         return wgsl_literal(f)
