@@ -27,9 +27,15 @@ def pins(op: str, a, b) -> tuple[bool, bool, bool]:
     0.75, x - x into 0, x * 0 into 0).  The result of a product, and of an
     operation on a literal, is pinned, so no rewrite spans two operations; so
     are a zero operand and the second of two equal ones, so that none sees
-    x - x or x * 0 either."""
+    x - x or x * 0 either, and an unpinned sum a literal is added to or
+    taken from (Mesa moved the literal into it, once nothing else used the
+    sum: (x - y) + 1.0, an ulp off; the wgpu engine's fixed environment kind
+    left a reflection's sum that one use)."""
     literal = a.value is not None or b.value is not None
-    return a.value == 0.0, b.value == 0.0 or a.text == b.text, op == "*" or literal
+    into = op in "+-"
+    return (a.value == 0.0 or (into and b.value is not None and getattr(a, "sum", False)),
+            b.value == 0.0 or a.text == b.text or (into and a.value is not None and getattr(b, "sum", False)),
+            op == "*" or literal)
 
 
 class Glsl:

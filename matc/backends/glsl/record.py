@@ -26,12 +26,13 @@ from matc.semantics.xp import SCALAR
 
 class Expr:
     """One recorded value: a GLSL name or literal of a kind (float, int, bool);
-    ``value`` is the Python number of a literal, else None."""
-    __slots__ = ("rec", "text", "kind", "value")
+    ``value`` is the Python number of a literal, else None; ``sum``: an
+    unpinned float sum or difference (dialect.pins)."""
+    __slots__ = ("rec", "text", "kind", "value", "sum")
     __hash__ = object.__hash__
 
     def __init__(self, rec: "Recorder", text: str, kind: str, value=None):
-        self.rec, self.text, self.kind, self.value = rec, text, kind, value
+        self.rec, self.text, self.kind, self.value, self.sum = rec, text, kind, value, False
 
     def __bool__(self):
         raise TypeError("a recorded GLSL value has no truth value: use xp.where")
@@ -156,11 +157,14 @@ class Recorder:
         if a.value is not None and b.value is not None:
             return self.lit(_FOLD[op](a.value, b.value), kind)
         text = f"{a.text} {op} {b.text}"
-        if kind == "float":
-            text, helper = self.lang.arithmetic(op, a, b)
-            if helper:
-                self.needs.helper(helper)
-        return self.bind(text, kind)
+        if kind != "float":
+            return self.bind(text, kind)
+        text, helper = self.lang.arithmetic(op, a, b)
+        if helper:
+            self.needs.helper(helper)
+        got = self.bind(text, kind)
+        got.sum = op in "+-" and not (self.lang.exact and text.startswith(f"{self.lang.exact}("))
+        return got
 
     def call(self, fn: str, *args, kind: str = "float", fold=None, helper: str = "") -> Expr:
         """``fn(args)``, or ``fold`` of literal arguments; ``helper``: the library
@@ -271,9 +275,12 @@ class Recorder:
         """A loop over the light uniforms, ``lit``'s operations in its body."""
         scene.light_uniforms(self.needs, self.context)
         acc = []
+        # the sums start at a zero pinned where the text pins: a loop a driver unrolls
+        # (WGSL's light count fixed, see Wgsl.count_loop) must not fold 0.0 + -0.0 to -0.0
+        zero = f"{self.lang.exact}(0.0)" if self.lang.exact else "0.0"
         for _ in range(3):          # assigned in the loop: never shared with another value
             acc.append(self.leaf(self.name("s")))
-            self.lines.append(f"{self.indent}{self.lang.mutable('float', acc[-1].text, '0.0')}")
+            self.lines.append(f"{self.indent}{self.lang.mutable('float', acc[-1].text, zero)}")
         i = self.name("light")
         uni = self.lang.uniform
         opening, closing = self.lang.count_loop(i, f"{i} < {uni('matc_light_count')} && {i} < {scene.MAX_LIGHTS}")
