@@ -109,6 +109,32 @@ def test_the_light_loop_runs_as_many_times_as_there_are_lights(count):
     assert np.array_equal(bits(img), bits(ref.reshape(h, w, 3))), f"{count} lights: the compute form differs"
 
 
+@pytest.mark.parametrize("ctxname", ["default", "sky+point", "image", "no light"])
+def test_fixed_scene_values_give_the_bits_the_scene_read_gives(ctxname, images):
+    """The engine fixes the environment kind and the light count through the
+    WGSL overrides (wgpu_compute.fixed_constants): the same bits as the
+    shader reading them from the scene (overrides unset, as another engine
+    leaves them) and as the evaluator, for every kind of environment."""
+    from matc.engines.wgpu_compute import evaluate_wgpu, fixed_constants
+    from matc.backends.wgsl import emit_wgsl
+    from matc.ir.context import Environment
+    require_wgpu()
+    kw = {"image": dict(environment=Environment("image", file=images["env_rgba"])),
+          "no light": dict(lights=())}.get(ctxname, CONTEXTS.get(ctxname))
+    program = _stdlib(MARBLE)
+    ctx = _context_for(program, images, **kw)
+    (m,) = program.materials
+    res = emit_wgsl(program, form="points", material=m.name, context=ctx)
+    fixed = fixed_constants(res.interface)
+    assert fixed == {"matc_fixed_env_kind": {"uniform": 0, "sky": 1, "image": 2}[ctx.environment.kind],
+                     "matc_fixed_light_count": len(ctx.lights)}
+    pts = plane_points(19, 11, context=ctx)
+    ref = bits(evaluate(m, "color", "front", points=pts, context=ctx, dtype=np.float32))
+    for fix in (True, False):
+        got = evaluate_wgpu(m, "color", "front", points=pts, context=ctx, fix_scene=fix)
+        assert np.array_equal(bits(got), ref), f"{ctxname}, fixed {fix}: not the evaluator's bits"
+
+
 @pytest.mark.parametrize("path", _stdlib_params())
 def test_stdlib_on_wgpu_at_extremes(path, images):
     require_wgpu()

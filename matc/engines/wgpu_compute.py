@@ -117,13 +117,27 @@ def _blank():
 _PIPELINES: dict = {}       # (source, form) -> (pipeline, group layouts)
 
 
-class _Bound:
-    """A form's shader, compiled once, with its scene (group 0) bound."""
+def fixed_constants(interface) -> dict:
+    """The WGSL overrides that fix scene values (forms._fixed), each set to
+    its scene member's value: the scene is the bake's, known when the
+    pipeline is made, and lavapipe then drops the branches it does not take."""
+    scene = interface["scene"]
+    if scene is None:
+        return {}
+    values = {m.get("member"): m["value"] for m in scene["members"]}
+    return {o["name"]: int(values[o["member"]]) for o in scene["overrides"]}
 
-    def __init__(self, res, form_layout, material, context, timings=None):
+
+class _Bound:
+    """A form's shader, compiled once, with its scene (group 0) bound;
+    ``fix_scene`` False leaves the overrides unset, as an engine that sets
+    none (the shader reads those values from the scene)."""
+
+    def __init__(self, res, form_layout, material, context, timings=None, fix_scene=True):
         dev = wgpu_device()
         scene_layout, scene_entries, self.keep = _scene_group(res.interface, material, context)
-        key = (res.source, repr(form_layout), repr(scene_layout))
+        constants = fixed_constants(res.interface) if fix_scene else {}
+        key = (res.source, repr(form_layout), repr(scene_layout), repr(sorted(constants.items())))
         got = _PIPELINES.get(key)
         if got is None:
             t0 = time.perf_counter()
@@ -136,7 +150,8 @@ class _Bound:
                        for e in (scene_layout, form_layout)]
             pipeline = guarded("to make the compute pipeline", dev.create_compute_pipeline,
                                layout=dev.create_pipeline_layout(bind_group_layouts=layouts),
-                               compute={"module": module, "entry_point": "main"})
+                               compute={"module": module, "entry_point": "main",
+                                        **({"constants": constants} if constants else {})})
             if timings is not None:
                 timings.compile_s += time.perf_counter() - t0
             if len(_PIPELINES) > 32:
@@ -183,7 +198,7 @@ def _storage(binding: int, kind: str) -> dict:
 class PointsShader:
     """The ``points`` form of one output side, emitted, compiled and bound once."""
 
-    def __init__(self, material, output, side, context, timings=None):
+    def __init__(self, material, output, side, context, timings=None, fix_scene=True):
         from matc.backends.wgsl import emit_wgsl
         from matc.ir.fragments import Program
 
@@ -196,7 +211,7 @@ class PointsShader:
         self.local = info["local_size"][0]
         self.material, self.context = material, context
         form = [_storage(0, "read-only-storage"), _storage(1, "storage"), _storage(2, "uniform")]
-        self.bound = _Bound(res, form, material, context, timings)
+        self.bound = _Bound(res, form, material, context, timings, fix_scene)
 
     def __call__(self, points, timings=None):
         import numpy as np
@@ -231,10 +246,12 @@ class PointsShader:
 
 
 def evaluate_wgpu(material, output: str = "color", side: str = "front", *, points, context=None,
-                  timings: Optional[Timings] = None):
+                  timings: Optional[Timings] = None, fix_scene: bool = True):
     """evaluate.evaluate on the WebGPU device: the same material, points and
     context, through the ``points`` form.  float32 only.  Raises MatcError as
-    evaluate does (E700, E701), WgpuUnavailable without a device."""
+    evaluate does (E700, E701), WgpuUnavailable without a device.
+    ``fix_scene`` False: the shader reads every scene value from the scene
+    (its overrides unset, as an engine that sets none)."""
     from matc.engines.evaluate import check_context, output_root
     from matc.ir.context import BakeContext
 
@@ -243,7 +260,7 @@ def evaluate_wgpu(material, output: str = "color", side: str = "front", *, point
     problems = check_context(material, output, side, context, points)
     if problems:
         raise MatcError(problems)
-    shader = PointsShader(material, output, side, context, timings)
+    shader = PointsShader(material, output, side, context, timings, fix_scene)
     try:
         return shader(points, timings)
     finally:

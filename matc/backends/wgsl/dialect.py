@@ -27,6 +27,10 @@ TYPES = {"float": ("f32", "s"), "int": ("i32", "k"), "bool": ("bool", "b"), "vec
 
 SCENE = "matc_scene"
 
+#: scene uniforms a pipeline may fix (GLSL name -> the WGSL override): the text
+#: reads them through matc_<member>(), the override where it is set (>= 0)
+FIXED = {"matc_env_kind": "matc_fixed_env_kind", "matc_light_count": "matc_fixed_light_count"}
+
 
 def scene_member(name: str) -> str:
     """The member of the scene struct holding the uniform ``name`` (its GLSL name)."""
@@ -93,6 +97,8 @@ class Wgsl(Glsl):
         return "f32"
 
     def uniform(self, name: str) -> str:
+        if name in FIXED:
+            return f"matc_{scene_member(name)}()"
         return f"{SCENE}.{scene_member(name)}"
 
     def texture_size(self, sampler: str, axis: str) -> str:

@@ -14,7 +14,7 @@ from matc.backends.glsl.emit import side_functions
 from matc.backends.glsl.forms import FORMS, LOCAL_SIZE, SURFACE_MEMBERS, interface_json, layer_sources, prepare
 from matc.backends.glsl.names import comment_text, layer_field
 from matc.backends.glsl.scene import Needs
-from matc.backends.wgsl.dialect import SCENE, WGSL, scene_member, wgsl_literal
+from matc.backends.wgsl.dialect import FIXED, SCENE, WGSL, scene_member, wgsl_literal
 from matc.diagnostics import MatcError, diag
 from matc.ir.context import bake_directions
 from matc.ir.fragments import Program
@@ -88,6 +88,21 @@ def _surface_members(needs: Needs) -> list[tuple[str, str, str]]:
     return members
 
 
+def _fixed(name: str) -> tuple[str, dict]:
+    """(WGSL, interface entry) of the override that may fix the scene member
+    of uniform ``name`` and the function the text reads it through.  The
+    wgpu engine sets it to the scene's value when it makes the pipeline:
+    lavapipe runs every branch of an if (it masks SIMD lanes rather than
+    branching), so a constant drops the environments the scene does not use
+    and unrolls the light loop (2048x2048 bench material: ~0.75x the
+    dispatch's CPU time).  -1, the default, reads the scene."""
+    member, override = scene_member(name), FIXED[name]
+    text = (f"override {override}: i32 = -1;   // >= 0: {SCENE}.{member}, fixed when the pipeline is made\n"
+            f"fn matc_{member}() -> i32\n{{\n"
+            f"    return select({SCENE}.{member}, {override}, {override} >= 0);\n}}\n")
+    return text, {"name": override, "member": member, "type": "i32", "default": -1}
+
+
 def _resources(needs: Needs) -> tuple[str, dict, list]:
     """The scene struct, its binding and the textures' bindings: (WGSL, the
     interface's scene entry or None, its texture entries)."""
@@ -104,8 +119,10 @@ def _resources(needs: Needs) -> tuple[str, dict, list]:
         # A read-only storage buffer, not a uniform one: lavapipe inlines the values of
         # uniform buffers into the shader it compiles, and then sees through matc_exact.
         parts.append(f"@group({SCENE_GROUP}) @binding(0) var<storage, read> {SCENE}: MatcScene;\n")
+        overrides = [_fixed(u["name"]) for u in values if u["name"] in FIXED]
+        parts.extend(text for text, _ in overrides)
         scene = {"group": SCENE_GROUP, "binding": 0, "struct": "MatcScene", "variable": SCENE, "size": size,
-                 "address_space": "storage, read", "members": layout}
+                 "address_space": "storage, read", "members": layout, "overrides": [o for _, o in overrides]}
         binding = 1
     tex = []
     for k, u in enumerate(textures):

@@ -37,6 +37,10 @@ _SCENE = _object({
     "members": {"type": "array", "minItems": 1, "prefixItems": [
         {"properties": {"name": {"const": "matc_exact_zero"}, "offset": {"const": 0}, "value": {"const": 0}}}],
         "items": _struct_member(["int", "uint", "vec3", "vec4"])},
+    # pipeline-overridable constants an engine may set to members' values (forms._fixed)
+    "overrides": {"type": "array", "items": _object({
+        "name": {"enum": ["matc_fixed_env_kind", "matc_fixed_light_count"]},
+        "member": {"enum": ["env_kind", "light_count"]}, "type": {"const": "i32"}, "default": {"const": -1}})},
 })
 
 _TEXTURE = _object({"name": _NAME, "group": {"const": 0}, "binding": {"type": "integer", "minimum": 0},
