@@ -27,6 +27,10 @@ TYPES = {"float": ("f32", "s"), "int": ("i32", "k"), "bool": ("bool", "b"), "vec
 
 SCENE = "matc_scene"
 
+#: scene uniforms a pipeline may fix (GLSL name -> the WGSL override): the text
+#: reads them through matc_<member>(), the override where it is set (>= 0)
+FIXED = {"matc_env_kind": "matc_fixed_env_kind", "matc_light_count": "matc_fixed_light_count"}
+
 
 def scene_member(name: str) -> str:
     """The member of the scene struct holding the uniform ``name`` (its GLSL name)."""
@@ -58,8 +62,15 @@ class Wgsl(Glsl):
     def mutable(self, kind: str, name: str, init: str = "") -> str:
         return f"var {name}: {TYPES[kind][0]}" + (f" = {init};" if init else ";")
 
-    def count_loop(self, i: str, bound: str) -> str:
-        return f"for (var {i}: i32 = 0; {bound}; {i}++) {{"
+    def count_loop(self, i: str, bound: str) -> tuple[list, list]:
+        """The loop tested after its body, inside a test before the first
+        pass: the same iterations as ``for``, but lavapipe masks SIMD lanes
+        rather than branching, so a ``for`` ran its body once more than it
+        iterated (the pass whose test every lane failed); here the last
+        iteration leaves at once (the default scene's one light: one pass,
+        not two; 2048x2048 bench material: ~0.9x the dispatch's CPU time)."""
+        return ([f"var {i}: i32 = 0;", f"if ({bound}) {{ loop {{"],
+                ["    continuing {", f"        {i}++;", f"        break if !({bound});", "    }", "} }"])
 
     def float_literal(self, f: float) -> str:
         return wgsl_literal(f)
@@ -86,6 +97,8 @@ class Wgsl(Glsl):
         return "f32"
 
     def uniform(self, name: str) -> str:
+        if name in FIXED:
+            return f"matc_{scene_member(name)}()"
         return f"{SCENE}.{scene_member(name)}"
 
     def texture_size(self, sampler: str, axis: str) -> str:
