@@ -20,10 +20,10 @@ REFERENCE = "numpy"
 #: compute form on a GL driver; wgpu: the WGSL one on a WebGPU adapter, where
 #: there is no GL (macOS, Windows), but not on a CPU adapter; numpy everywhere).
 #: Measured here (2 cores, loaded), 2048² of bench/materials/noise_ramp_light.mat,
-#: CPU time (wall times swing with the load): gl on llvmpipe 0.47 s, wgpu on
-#: lavapipe (a CPU Vulkan driver) 0.58 s, numpy in one process 0.63 s; opening
-#: lavapipe costs a fresh process 0.9 s CPU more, so a CPU adapter is passed
-#: over (wgpu_compute's auto_skip).
+#: CPU time (wall times swing with the load): gl on llvmpipe 0.38-0.45 s, wgpu on
+#: lavapipe (a CPU Vulkan driver) 0.30-0.35 s, numpy in one process 0.47-0.65 s;
+#: but opening lavapipe costs a fresh process 0.9 s CPU more, more than a bake of
+#: that size saves, so a CPU adapter is passed over (wgpu_compute's auto_skip).
 AUTO_ORDER = ("gl", "wgpu", REFERENCE)
 
 def plugin_names() -> list[str]:
