@@ -1,20 +1,23 @@
 """The gallery as an engine shows it: each stdlib material's glTF package rendered in Blender.
 
-    python bench/blender_gallery.py [--out docs/gallery] [--size 160] [--samples 32] [--bake-size 256]
+    python bench/blender_gallery.py [--out docs/gallery] [--size 160] [--samples 64] [--bake-size 1024]
                                     [--blender blender] [--only NAME ...] [--keep DIR]
 
 Needs Blender (Debian 12: ``apt-get install -y --no-install-recommends blender python3-numpy``;
 the glTF importer needs numpy).  For each material of every file in matc/data/stdlib_materials/
-it bakes the glTF package (``matc bake --gltf``: albedo, and normal where it displaces; PNG
-maps) at --bake-size, then one Blender process (bench/blender_scene.py) imports each package
-with Blender's own glTF importer and renders its material on a sphere in matc's studio
-environment with Cycles on the CPU (--samples, --size pixels; denoised where Blender has
-OpenImageDenoise, which Debian 12's has not).  The sheet,
-``OUT/engines_blender.png``, shows each material's matc preview (OUT/NAME.png, from
-bench/make_gallery.py) on the left of its Blender render, labelled with its name.  A material
-that matc cannot package (no albedo map, say) is listed on stderr and left out of the sheet.
-Run by hand, not in CI; it takes a few minutes on 2 cores.  Cycles' noise is seeded, but
-Blender's renders are not promised to be the same bytes across Blender versions or machines.
+it bakes the glTF package (``matc bake --gltf``: base colour or albedo, orm, specular,
+transmission and normal where the material has them; PNG maps) at --bake-size (1024: the
+stdlib's finest patterns, brushed metal's streaks and car paint's flakes at 120 to 400 cycles a
+unit, alias into grain in a smaller map), then one Blender process (bench/blender_scene.py)
+imports each package with Blender's own glTF importer and renders its material on a sphere in
+matc's studio environment, over matc's checker backdrop (which only the camera and refraction
+see), with Cycles on the CPU (--samples, --size pixels; denoised where Blender has
+OpenImageDenoise, which Debian 12's has not).  The sheet, ``OUT/engines_blender.png``, shows
+each material's matc preview (OUT/NAME.png, from bench/make_gallery.py) on the left of its
+Blender render, labelled with its name.  A material that matc cannot package (no albedo map,
+say) is listed on stderr and left out of the sheet.  Run by hand, not in CI: about 2.5 CPU
+minutes at the defaults (Blender 3.4.1).  Cycles' noise is seeded, but Blender's renders are
+not promised to be the same bytes across Blender versions or machines.
 """
 from __future__ import annotations
 
@@ -48,6 +51,8 @@ def bake_packages(work: Path, size: int, only) -> tuple[list, list]:
     packages, problems = [], []
     for src in sorted(STDLIB.glob("*.mat")):
         if only and src.stem not in only:       # each stdlib file holds the material it is named after
+            continue
+        if src.name == "common.mat":            # the functions the others import: no material
             continue
         res = matc.bake_set(str(src), str(work / "{material}_{map}.png"), maps=(),
                             settings=matc.BakeSettings(width=size, height=size, samples=4, engine="numpy"),
@@ -108,8 +113,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "docs" / "gallery"))
     ap.add_argument("--size", type=int, default=160, help="each render's side, pixels")
-    ap.add_argument("--samples", type=int, default=32, help="Cycles samples a pixel")
-    ap.add_argument("--bake-size", type=int, default=256, help="the packages' maps, pixels a side")
+    ap.add_argument("--samples", type=int, default=64, help="Cycles samples a pixel")
+    ap.add_argument("--bake-size", type=int, default=1024,
+                    help="the packages' maps, pixels a side (smaller aliases the finest streaks and flakes into grain)")
     ap.add_argument("--blender", default="blender")
     ap.add_argument("--only", nargs="*", help="just these materials")
     ap.add_argument("--keep", help="bake and render into this folder and keep it (default: a temporary one)")

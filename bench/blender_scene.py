@@ -8,7 +8,8 @@ only Blender's own modules, so it runs in Blender's Python, not matc's.  For eac
 NAME.gltf it writes OUT_DIR/NAME.png: Blender's glTF importer reads the package (as any user
 would), the imported quad is dropped and its material put on a smooth UV sphere (the sphere's
 UV map is the glTF's TEXCOORD_0, and Cycles makes the tangents a normal map reads from it),
-lit by matc's studio environment alone, seen by a perspective camera from the front, denoised
+lit by matc's studio environment alone, over matc's checker backdrop (which only the camera and
+refracted rays see, as in matc's preview), seen by a perspective camera from the front, denoised
 by OpenImageDenoise where Blender has it; Blender's default view transform (Filmic) maps it to
 the PNG.
 """
@@ -24,6 +25,10 @@ import bpy
 #: The camera: 6 units in front of the unit sphere, a 90 mm lens (on Blender's 36 mm sensor): the sphere
 #: fills about 80 % of the frame's width, as in matc's preview.
 CAMERA_DISTANCE, CAMERA_LENS = 6.0, 90.0
+#: matc's preview backdrop (matc.run.preview: CHECKER_LIGHT, CHECKER_DARK, 8 cells across the image,
+#: 2 units behind the sphere's centre), which the camera and refracted rays see and nothing else does:
+#: so glass and water show the checker bent through them, as in the preview beside them.
+CHECKER_LIGHT, CHECKER_DARK, CHECKER_CELLS, BACKDROP_BEHIND = 0.60, 0.25, 8, 2.0
 
 
 def arguments() -> argparse.Namespace:
@@ -49,16 +54,17 @@ def world(environment: str) -> None:
     """matc's studio as the world.  matc's environment has z as its pole and
     its preview camera looks down -z with y up; Blender's camera here looks
     along +y with z up, so a Blender direction (x, y, z) reads matc's image
-    at its direction (x, z, -y), which Blender's equirectangular look-up
-    (u from atan2(y, -x), the pole z) finds at (-x, z, -y)."""
+    at its direction (x, z, -y).  Blender's equirectangular look-up turns the
+    other way round the pole (u = 1/2 - atan2(y, x) / 2pi, matc's 1/2 + atan2(y, x) / 2pi),
+    so it finds that texel at (x, -z, -y): the key box upper left, the ceiling up."""
     w = bpy.data.worlds.new("matc studio")
     w.use_nodes = True
     nodes, links = w.node_tree.nodes, w.node_tree.links
     nodes.clear()
     coord = nodes.new("ShaderNodeTexCoord")
     split = nodes.new("ShaderNodeSeparateXYZ")
-    neg_x, neg_y = nodes.new("ShaderNodeMath"), nodes.new("ShaderNodeMath")
-    for n in (neg_x, neg_y):
+    neg_z, neg_y = nodes.new("ShaderNodeMath"), nodes.new("ShaderNodeMath")
+    for n in (neg_z, neg_y):
         n.operation = "MULTIPLY"
         n.inputs[1].default_value = -1.0
     join = nodes.new("ShaderNodeCombineXYZ")
@@ -67,10 +73,10 @@ def world(environment: str) -> None:
     env.image.colorspace_settings.name = "Linear"
     background, out = nodes.new("ShaderNodeBackground"), nodes.new("ShaderNodeOutputWorld")
     links.new(coord.outputs["Generated"], split.inputs[0])
-    links.new(split.outputs["X"], neg_x.inputs[0])
+    links.new(split.outputs["Z"], neg_z.inputs[0])
     links.new(split.outputs["Y"], neg_y.inputs[0])
-    links.new(neg_x.outputs[0], join.inputs["X"])
-    links.new(split.outputs["Z"], join.inputs["Y"])
+    links.new(split.outputs["X"], join.inputs["X"])
+    links.new(neg_z.outputs[0], join.inputs["Y"])
     links.new(neg_y.outputs[0], join.inputs["Z"])
     links.new(join.outputs[0], env.inputs["Vector"])
     links.new(env.outputs["Color"], background.inputs["Color"])
@@ -103,6 +109,36 @@ def camera() -> None:
     cam.rotation_euler = (math.pi / 2, 0.0, 0.0)      # looking along +y, z up
     bpy.context.scene.collection.objects.link(cam)
     bpy.context.scene.camera = cam
+
+
+def backdrop() -> None:
+    """A vertical emissive checker behind the sphere, seen by camera and transmission rays only (matc's
+    reflections and ambient light see the environment, not the checker)."""
+    depth = CAMERA_DISTANCE + BACKDROP_BEHIND
+    cell = 2.0 * depth * 18.0 / CAMERA_LENS / CHECKER_CELLS     # the frame's width there (36 mm sensor)
+    bpy.ops.mesh.primitive_plane_add(size=40.0, location=(0.0, BACKDROP_BEHIND, 0.0), rotation=(math.pi / 2, 0.0, 0.0))
+    card = bpy.context.active_object
+    for ray in ("diffuse", "glossy", "shadow", "volume_scatter"):
+        setattr(card, f"visible_{ray}", False)
+    material = bpy.data.materials.new("matc backdrop")
+    material.use_nodes = True
+    nodes, links = material.node_tree.nodes, material.node_tree.links
+    nodes.clear()
+    coord, shift, check = nodes.new("ShaderNodeTexCoord"), nodes.new("ShaderNodeVectorMath"), nodes.new("ShaderNodeTexChecker")
+    emit, out = nodes.new("ShaderNodeEmission"), nodes.new("ShaderNodeOutputMaterial")
+    # Cycles' checker mirrors its cells at 0 (abs of the cell index): an even number of cells further
+    # out, matc's cell edges at x = 0 and z = 0.  Color1 is where the indices' sum is odd, which is
+    # matc's dark cell.
+    shift.operation = "ADD"
+    shift.inputs[1].default_value = (100 * cell, 100 * cell, 0.0)
+    check.inputs["Scale"].default_value = 1.0 / cell
+    check.inputs["Color1"].default_value = (CHECKER_DARK,) * 3 + (1.0,)
+    check.inputs["Color2"].default_value = (CHECKER_LIGHT,) * 3 + (1.0,)
+    links.new(coord.outputs["Object"], shift.inputs[0])
+    links.new(shift.outputs[0], check.inputs["Vector"])
+    links.new(check.outputs["Color"], emit.inputs["Color"])
+    links.new(emit.outputs[0], out.inputs["Surface"])
+    card.data.materials.append(material)
 
 
 def sphere():
@@ -143,6 +179,7 @@ def main() -> int:
     world(str(Path(args.environment).resolve()))
     render_settings(args.size, args.samples)
     camera()
+    backdrop()
     ball = sphere()
     for package in args.packages:
         material = imported_material(str(Path(package).resolve()))

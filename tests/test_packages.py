@@ -395,7 +395,9 @@ GOLD = str(ROOT / "matc" / "data" / "stdlib_materials" / "gold.mat")
 def test_blender_imports_a_package_and_renders_its_material(tmp_path):
     """bench/blender_gallery.py's scene (bench/blender_scene.py) on one material at a tiny size:
     Blender's own glTF importer reads the package and the sphere shows its base colour (gold's
-    yellow, not the grey of a material that failed to come through)."""
+    yellow, not the grey of a material that failed to come through), lit as matc's preview is (the
+    key soft box and the ceiling upper left: brighter there than lower right), over matc's checker
+    with its dark cell in the top left corner."""
     blender = shutil.which("blender")
     if blender is None:
         pytest.skip("Blender is not installed (bench/blender_gallery.py's renders need it; CI has none)")
@@ -405,7 +407,7 @@ def test_blender_imports_a_package_and_renders_its_material(tmp_path):
     assert res.exit_status() == 0, res.diagnostics
     r = subprocess.run([blender, "-b", "--factory-startup", "-noaudio", "--python",
                         str(ROOT / "bench" / "blender_scene.py"), "--", "--environment",
-                        str(ROOT / "matc" / "data" / "environments" / "studio.exr"), "--size", "24", "--samples", "4",
+                        str(ROOT / "matc" / "data" / "environments" / "studio.exr"), "--size", "32", "--samples", "8",
                         str(tmp_path / "renders"), str(tmp_path / "gold.gltf")],
                        capture_output=True, text=True, timeout=600)
     render = tmp_path / "renders" / "gold.png"
@@ -414,7 +416,11 @@ def test_blender_imports_a_package_and_renders_its_material(tmp_path):
     assert r.returncode == 0 and render.is_file(), (r.stdout + r.stderr)[-3000:]
     import OpenImageIO as oiio
     px = np.asarray(oiio.ImageBuf(str(render)).get_pixels(oiio.FLOAT))
-    centre = px[10:14, 10:14, :3].reshape(-1, 3).mean(axis=0)
-    corner = px[:3, :3, :3].reshape(-1, 3).mean(axis=0)
+    centre = px[14:18, 14:18, :3].reshape(-1, 3).mean(axis=0)
     assert centre[0] > 1.3 * centre[2] and centre[1] > 1.1 * centre[2], centre     # yellow: red, green over blue
-    assert abs(corner[0] - corner[2]) < 0.1, corner                                 # the grey studio around it
+    upper_left, lower_right = px[7:13, 7:13, :3].mean(), px[19:25, 19:25, :3].mean()
+    assert upper_left > 1.5 * lower_right, (upper_left, lower_right)
+    # 8 cells across, 4 pixels each: the first two cells of the top row, dark then light, and grey
+    dark, light = px[:4, :4, :3].reshape(-1, 3).mean(axis=0), px[:4, 4:8, :3].reshape(-1, 3).mean(axis=0)
+    assert light.mean() > dark.mean() + 0.1, (dark, light)
+    assert abs(dark[0] - dark[2]) < 0.05 and abs(light[0] - light[2]) < 0.05, (dark, light)
