@@ -10,14 +10,16 @@ transmission and normal where the material has them; PNG maps) at --bake-size (1
 stdlib's finest patterns, brushed metal's streaks and car paint's flakes at 120 to 400 cycles a
 unit, alias into grain in a smaller map), then one Blender process (bench/blender_scene.py)
 imports each package with Blender's own glTF importer and renders its material on a sphere in
-matc's studio environment, over matc's checker backdrop (which only the camera and refraction
-see), with Cycles on the CPU (--samples, --size pixels; denoised where Blender has
-OpenImageDenoise, which Debian 12's has not).  The sheet, ``OUT/engines_blender.png``, shows
-each material's matc preview (OUT/NAME.png, from bench/make_gallery.py) on the left of its
-Blender render, labelled with its name.  A material that matc cannot package (no albedo map,
-say) is listed on stderr and left out of the sheet.  Run by hand, not in CI: about 2.5 CPU
-minutes at the defaults (Blender 3.4.1).  Cycles' noise is seeded, but Blender's renders are
-not promised to be the same bytes across Blender versions or machines.
+matc's preview scene: its studio environment, its two lights (for the diffuse part only) and its
+checker backdrop (which only the camera and refraction see), with Cycles on the CPU (--samples,
+--size pixels; denoised where Blender has OpenImageDenoise, which Debian 12's has not), written
+as linear EXR.  The sheet, ``OUT/engines_blender.png``, shows each material's matc preview
+(OUT/NAME.png, from bench/make_gallery.py) on the left of its Blender render, which the
+preview's own OpenColorIO transform (ACES 2.0 SDR, matc.imageio.tonemap) maps to the display,
+labelled with its name.  A material that matc cannot package (no albedo map, say) is listed on
+stderr and left out of the sheet.  Run by hand, not in CI: about 2.5 CPU minutes at the
+defaults (Blender 3.4.1).  Cycles' noise is seeded, but Blender's renders are not promised to
+be the same bytes across Blender versions or machines.
 """
 from __future__ import annotations
 
@@ -69,7 +71,7 @@ def render(blender: str, packages: list, out: Path, size: int, samples: int) -> 
     cmd = [blender, "-b", "--factory-startup", "-noaudio", "--python", str(SCENE), "--",
            "--environment", str(ENVIRONMENT), "--size", str(size), "--samples", str(samples), str(out), *packages]
     done = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=BLENDER_TIMEOUT)
-    missing = [p for p in packages if not (out / f"{Path(p).stem}.png").is_file()]
+    missing = [p for p in packages if not (out / f"{Path(p).stem}.exr").is_file()]
     if done.returncode != 0 or missing:
         tail = "\n".join(done.stdout.splitlines()[-30:])
         raise SystemExit(f"blender_gallery: Blender failed (exit {done.returncode}; no render of "
@@ -88,6 +90,19 @@ def read_rgb(path: Path, size: int) -> np.ndarray:
     return px[..., :3] if px.shape[2] >= 3 else np.repeat(px[..., :1], 3, axis=2)
 
 
+def read_rendered(path: Path, size: int) -> np.ndarray:
+    """Blender's linear render through the display transform matc's previews use: (size, size, 3) uint8."""
+    import OpenImageIO as oiio
+    from matc.imageio.tonemap import DisplayTransform
+    buf = oiio.ImageBuf(str(path))
+    if buf.has_error:
+        raise SystemExit(f"blender_gallery: cannot read {path}: {buf.geterror()}")
+    if (buf.spec().width, buf.spec().height) != (size, size):
+        buf = oiio.ImageBufAlgo.resize(buf, roi=oiio.ROI(0, size, 0, size, 0, 1, 0, buf.nchannels))
+    linear = np.asarray(buf.get_pixels(oiio.FLOAT)).reshape(size, size, -1)[..., :3]
+    return DisplayTransform().apply(linear)
+
+
 def sheet(names: list, previews: Path, renders: Path, size: int, path: Path) -> None:
     """matc's preview | Blender's render, per material, labelled, COLUMNS pairs across."""
     import OpenImageIO as oiio
@@ -99,7 +114,7 @@ def sheet(names: list, previews: Path, renders: Path, size: int, path: Path) -> 
         own = previews / f"{name}.png"
         if own.is_file():
             canvas[y:y + size, x:x + size] = read_rgb(own, size)
-        canvas[y:y + size, x + size:x + 2 * size] = read_rgb(renders / f"{name}.png", size)
+        canvas[y:y + size, x + size:x + 2 * size] = read_rendered(renders / f"{name}.exr", size)
     canvas = draw_labels(canvas, [f"{n}: matc | Blender" for n in names], layout, tile)
     spec = oiio.ImageSpec(layout["width"], layout["height"], 3, oiio.UINT8)
     spec.attribute("matc:sheet", " ".join(names))

@@ -1,17 +1,19 @@
 """Inside Blender: each glTF package's material on a sphere, rendered with Cycles on the CPU.
 
     blender -b --factory-startup -noaudio --python bench/blender_scene.py -- \
-        --environment ENV.exr --size 160 --samples 16 OUT_DIR PACKAGE.gltf...
+        --environment ENV.exr --size 160 --samples 64 OUT_DIR PACKAGE.gltf...
 
 bench/blender_gallery.py runs this (it bakes the packages first and makes the sheet); it uses
 only Blender's own modules, so it runs in Blender's Python, not matc's.  For each package
-NAME.gltf it writes OUT_DIR/NAME.png: Blender's glTF importer reads the package (as any user
+NAME.gltf it writes OUT_DIR/NAME.exr: Blender's glTF importer reads the package (as any user
 would), the imported quad is dropped and its material put on a smooth UV sphere (the sphere's
 UV map is the glTF's TEXCOORD_0, and Cycles makes the tangents a normal map reads from it),
-lit by matc's studio environment alone, over matc's checker backdrop (which only the camera and
-refracted rays see, as in matc's preview), seen by a perspective camera from the front, denoised
-by OpenImageDenoise where Blender has it; Blender's default view transform (Filmic) maps it to
-the PNG.
+lit by matc's studio environment and its preview's two lights (which reflections do not see),
+over matc's checker backdrop (which only the camera and refracted rays see), as in matc's
+preview, seen by a perspective camera from the front, denoised
+by OpenImageDenoise where Blender has it, written as scene-linear float EXR (Rec.709, matc's
+linear space): the gallery maps it to the display with matc's own transform, so both sides of
+the sheet are tone-mapped alike (not by Blender's Filmic beside matc's ACES).
 """
 from __future__ import annotations
 
@@ -29,6 +31,10 @@ CAMERA_DISTANCE, CAMERA_LENS = 6.0, 90.0
 #: 2 units behind the sphere's centre), which the camera and refracted rays see and nothing else does:
 #: so glass and water show the checker bent through them, as in the preview beside them.
 CHECKER_LIGHT, CHECKER_DARK, CHECKER_CELLS, BACKDROP_BEHIND = 0.60, 0.25, 8, 2.0
+#: matc's preview lights (matc.run.preview.PREVIEW_LIGHTS: directions towards the light in matc's
+#: frame, x right, y up, z towards the camera; radiance they give a white surface facing them):
+#: the key upper left front and a weaker one from behind, which light the diffuse part only.
+PREVIEW_LIGHTS = (((-0.5, 0.6, 0.65), 0.8), ((0.4, 0.3, -0.85), 0.4))
 
 
 def arguments() -> argparse.Namespace:
@@ -98,7 +104,8 @@ def render_settings(size: int, samples: int) -> None:
         scene.cycles.denoiser = "OPENIMAGEDENOISE"
     scene.render.resolution_x = scene.render.resolution_y = size
     scene.render.resolution_percentage = 100
-    scene.render.image_settings.file_format = "PNG"
+    scene.render.image_settings.file_format = "OPEN_EXR"     # linear: no view transform applied
+    scene.render.image_settings.color_depth = "32"
     scene.render.image_settings.color_mode = "RGB"
 
 
@@ -109,6 +116,23 @@ def camera() -> None:
     cam.rotation_euler = (math.pi / 2, 0.0, 0.0)      # looking along +y, z up
     bpy.context.scene.collection.objects.link(cam)
     bpy.context.scene.camera = cam
+
+
+def lights() -> None:
+    """matc's preview lights as sun lamps that reflections do not see (matc's reflection fragments
+    see the environment, whose soft boxes stand for them).  A sun of strength E gives a white
+    Lambertian surface facing it radiance E / pi, so E is pi times matc's light value."""
+    from mathutils import Vector
+    for i, (towards, value) in enumerate(PREVIEW_LIGHTS):
+        sun = bpy.data.lights.new(f"matc light {i}", "SUN")
+        sun.energy = math.pi * value
+        sun.angle = 0.0
+        lamp = bpy.data.objects.new(sun.name, sun)
+        x, y, z = towards
+        # a sun shines along its -Z: its +Z towards the light, matc's (x, y, z) being Blender's (x, -z, y)
+        lamp.rotation_euler = Vector((x, -z, y)).normalized().to_track_quat("Z", "Y").to_euler()
+        lamp.visible_glossy = False
+        bpy.context.scene.collection.objects.link(lamp)
 
 
 def backdrop() -> None:
@@ -179,6 +203,7 @@ def main() -> int:
     world(str(Path(args.environment).resolve()))
     render_settings(args.size, args.samples)
     camera()
+    lights()
     backdrop()
     ball = sphere()
     for package in args.packages:
@@ -188,7 +213,7 @@ def main() -> int:
             return 1
         ball.data.materials.clear()
         ball.data.materials.append(material)
-        bpy.context.scene.render.filepath = str(out / f"{Path(package).stem}.png")
+        bpy.context.scene.render.filepath = str(out / f"{Path(package).stem}.exr")
         bpy.ops.render.render(write_still=True)
     return 0
 

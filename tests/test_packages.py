@@ -410,7 +410,7 @@ def test_blender_imports_a_package_and_renders_its_material(tmp_path):
                         str(ROOT / "matc" / "data" / "environments" / "studio.exr"), "--size", "32", "--samples", "8",
                         str(tmp_path / "renders"), str(tmp_path / "gold.gltf")],
                        capture_output=True, text=True, timeout=600)
-    render = tmp_path / "renders" / "gold.png"
+    render = tmp_path / "renders" / "gold.exr"
     if r.returncode != 0 and "No module named 'numpy'" in r.stdout + r.stderr:
         pytest.skip("Blender's glTF importer needs numpy (Debian: python3-numpy)")
     assert r.returncode == 0 and render.is_file(), (r.stdout + r.stderr)[-3000:]
@@ -420,7 +420,8 @@ def test_blender_imports_a_package_and_renders_its_material(tmp_path):
     assert centre[0] > 1.3 * centre[2] and centre[1] > 1.1 * centre[2], centre     # yellow: red, green over blue
     upper_left, lower_right = px[7:13, 7:13, :3].mean(), px[19:25, 19:25, :3].mean()
     assert upper_left > 1.5 * lower_right, (upper_left, lower_right)
-    # 8 cells across, 4 pixels each: the first two cells of the top row, dark then light, and grey
-    dark, light = px[:4, :4, :3].reshape(-1, 3).mean(axis=0), px[:4, 4:8, :3].reshape(-1, 3).mean(axis=0)
-    assert light.mean() > dark.mean() + 0.1, (dark, light)
-    assert abs(dark[0] - dark[2]) < 0.05 and abs(light[0] - light[2]) < 0.05, (dark, light)
+    # 8 cells across, 4 pixels each: the middles of the first two cells of the top row (the pixel
+    # filter blurs their edges), matc's checker's dark and light linear values (the render is linear
+    # EXR, which the gallery tone-maps as matc's previews)
+    dark, light = px[1:3, 1:3, :3].reshape(-1, 3).mean(axis=0), px[1:3, 5:7, :3].reshape(-1, 3).mean(axis=0)
+    assert np.allclose(dark, 0.25, atol=0.01) and np.allclose(light, 0.60, atol=0.01), (dark, light)
