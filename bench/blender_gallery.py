@@ -1,20 +1,25 @@
 """The gallery as an engine shows it: each stdlib material's glTF package rendered in Blender.
 
-    python bench/blender_gallery.py [--out docs/gallery] [--size 160] [--samples 32] [--bake-size 256]
+    python bench/blender_gallery.py [--out docs/gallery] [--size 160] [--samples 64] [--bake-size 1024]
                                     [--blender blender] [--only NAME ...] [--keep DIR]
 
 Needs Blender (Debian 12: ``apt-get install -y --no-install-recommends blender python3-numpy``;
 the glTF importer needs numpy).  For each material of every file in matc/data/stdlib_materials/
-it bakes the glTF package (``matc bake --gltf``: albedo, and normal where it displaces; PNG
-maps) at --bake-size, then one Blender process (bench/blender_scene.py) imports each package
-with Blender's own glTF importer and renders its material on a sphere in matc's studio
-environment with Cycles on the CPU (--samples, --size pixels; denoised where Blender has
-OpenImageDenoise, which Debian 12's has not).  The sheet,
-``OUT/engines_blender.png``, shows each material's matc preview (OUT/NAME.png, from
-bench/make_gallery.py) on the left of its Blender render, labelled with its name.  A material
-that matc cannot package (no albedo map, say) is listed on stderr and left out of the sheet.
-Run by hand, not in CI; it takes a few minutes on 2 cores.  Cycles' noise is seeded, but
-Blender's renders are not promised to be the same bytes across Blender versions or machines.
+it bakes the glTF package (``matc bake --gltf``: base colour or albedo, orm, specular,
+transmission and normal where the material has them; PNG maps) at --bake-size (1024: the
+stdlib's finest patterns, brushed metal's streaks and car paint's flakes at 120 to 400 cycles a
+unit, alias into grain in a smaller map), then one Blender process (bench/blender_scene.py)
+imports each package with Blender's own glTF importer and renders its material on a sphere in
+matc's preview scene: its studio environment, its two lights (for the diffuse part only) and its
+checker backdrop (which only the camera and refraction see), with Cycles on the CPU (--samples,
+--size pixels; denoised where Blender has OpenImageDenoise, which Debian 12's has not), written
+as linear EXR.  The sheet, ``OUT/engines_blender.png``, shows each material's matc preview
+(OUT/NAME.png, from bench/make_gallery.py) on the left of its Blender render, which the
+preview's own OpenColorIO transform (ACES 2.0 SDR, matc.imageio.tonemap) maps to the display,
+labelled with its name.  A material that matc cannot package (no albedo map, say) is listed on
+stderr and left out of the sheet.  Run by hand, not in CI: about 2.5 CPU minutes at the
+defaults (Blender 3.4.1).  Cycles' noise is seeded, but Blender's renders are not promised to
+be the same bytes across Blender versions or machines.
 """
 from __future__ import annotations
 
@@ -49,6 +54,8 @@ def bake_packages(work: Path, size: int, only) -> tuple[list, list]:
     for src in sorted(STDLIB.glob("*.mat")):
         if only and src.stem not in only:       # each stdlib file holds the material it is named after
             continue
+        if src.name == "common.mat":            # the functions the others import: no material
+            continue
         res = matc.bake_set(str(src), str(work / "{material}_{map}.png"), maps=(),
                             settings=matc.BakeSettings(width=size, height=size, samples=4, engine="numpy"),
                             packages={"gltf": str(work / "{material}.gltf")})
@@ -64,7 +71,7 @@ def render(blender: str, packages: list, out: Path, size: int, samples: int) -> 
     cmd = [blender, "-b", "--factory-startup", "-noaudio", "--python", str(SCENE), "--",
            "--environment", str(ENVIRONMENT), "--size", str(size), "--samples", str(samples), str(out), *packages]
     done = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=BLENDER_TIMEOUT)
-    missing = [p for p in packages if not (out / f"{Path(p).stem}.png").is_file()]
+    missing = [p for p in packages if not (out / f"{Path(p).stem}.exr").is_file()]
     if done.returncode != 0 or missing:
         tail = "\n".join(done.stdout.splitlines()[-30:])
         raise SystemExit(f"blender_gallery: Blender failed (exit {done.returncode}; no render of "
@@ -83,6 +90,19 @@ def read_rgb(path: Path, size: int) -> np.ndarray:
     return px[..., :3] if px.shape[2] >= 3 else np.repeat(px[..., :1], 3, axis=2)
 
 
+def read_rendered(path: Path, size: int) -> np.ndarray:
+    """Blender's linear render through the display transform matc's previews use: (size, size, 3) uint8."""
+    import OpenImageIO as oiio
+    from matc.imageio.tonemap import DisplayTransform
+    buf = oiio.ImageBuf(str(path))
+    if buf.has_error:
+        raise SystemExit(f"blender_gallery: cannot read {path}: {buf.geterror()}")
+    if (buf.spec().width, buf.spec().height) != (size, size):
+        buf = oiio.ImageBufAlgo.resize(buf, roi=oiio.ROI(0, size, 0, size, 0, 1, 0, buf.nchannels))
+    linear = np.asarray(buf.get_pixels(oiio.FLOAT)).reshape(size, size, -1)[..., :3]
+    return DisplayTransform().apply(linear)
+
+
 def sheet(names: list, previews: Path, renders: Path, size: int, path: Path) -> None:
     """matc's preview | Blender's render, per material, labelled, COLUMNS pairs across."""
     import OpenImageIO as oiio
@@ -94,7 +114,7 @@ def sheet(names: list, previews: Path, renders: Path, size: int, path: Path) -> 
         own = previews / f"{name}.png"
         if own.is_file():
             canvas[y:y + size, x:x + size] = read_rgb(own, size)
-        canvas[y:y + size, x + size:x + 2 * size] = read_rgb(renders / f"{name}.png", size)
+        canvas[y:y + size, x + size:x + 2 * size] = read_rendered(renders / f"{name}.exr", size)
     canvas = draw_labels(canvas, [f"{n}: matc | Blender" for n in names], layout, tile)
     spec = oiio.ImageSpec(layout["width"], layout["height"], 3, oiio.UINT8)
     spec.attribute("matc:sheet", " ".join(names))
@@ -108,8 +128,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "docs" / "gallery"))
     ap.add_argument("--size", type=int, default=160, help="each render's side, pixels")
-    ap.add_argument("--samples", type=int, default=32, help="Cycles samples a pixel")
-    ap.add_argument("--bake-size", type=int, default=256, help="the packages' maps, pixels a side")
+    ap.add_argument("--samples", type=int, default=64, help="Cycles samples a pixel")
+    ap.add_argument("--bake-size", type=int, default=1024,
+                    help="the packages' maps, pixels a side (smaller aliases the finest streaks and flakes into grain)")
     ap.add_argument("--blender", default="blender")
     ap.add_argument("--only", nargs="*", help="just these materials")
     ap.add_argument("--keep", help="bake and render into this folder and keep it (default: a temporary one)")
