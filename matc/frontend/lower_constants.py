@@ -9,6 +9,7 @@ from matc.diagnostics import Note
 from matc.ir.graph import dependencies_first
 from matc.semantics.table import constant_value
 from matc.frontend import ast as A
+from matc.frontend.builtins import BLEND_SYMBOLS
 from matc.frontend.lower_types import Builder, Env, _Fail, _unparen
 
 
@@ -23,12 +24,19 @@ class ConstantLowering:
             return (v, v, v)
         if isinstance(e0, A.HexColor):
             return e0.rgb
+        if isinstance(e0, A.BinOp):
+            left, right = _literal(e0.left), _literal(e0.right)
+            if left is not None and right is not None:
+                return self.literal_binop(e0, left, right, env)
         scratch = Builder(scratch=True, on_full=self.too_many)
         root = yield (e, env, scratch)
         values: dict[int, tuple] = {}
         frags = scratch.fragments
-        order = dependencies_first([root] if root in frags else [],
-                                   lambda i: [r for r in ir.links(frags[i]) if r in frags])
+        if len(frags) == 1 and root in frags:      # rgb(...), a colour: nothing to order
+            order = [root]
+        else:
+            order = dependencies_first([root] if root in frags else [],
+                                       lambda i: [r for r in ir.links(frags[i]) if r in frags])
         for i in order:
             f = scratch.fragments[i]
             val = constant_value(f, values)
@@ -39,6 +47,31 @@ class ConstantLowering:
                           [Note(f"the {kind} is here", f.span)] if f.span else [])
             values[i] = val
         return values[root]
+
+    def literal_binop(self, e: A.BinOp, left, right, env: Env) -> tuple:
+        """The value of an operator between two literals (``3 / 10``), as the
+        scratch graph would give it (the fragments lower makes, their values by
+        the same table), without one: a file has thousands of these.  The
+        operands are checked in lower's order, both where lowering recovers."""
+        failed = False
+        try:
+            a = self.literal_value(left)
+        except _Fail:
+            if not self.recovers(env):
+                raise
+            failed = True
+        b = self.literal_value(right)
+        if failed:
+            raise _Fail()
+        op = ir.Blender(ir.BlendType[BLEND_SYMBOLS[e.op]], 1, 2, None)
+        return constant_value(op, {1: a, 2: b})
+
+    def literal_value(self, e) -> tuple:
+        """The value of the colour fragment lower makes of a literal (see _literal)."""
+        if isinstance(e, A.HexColor):
+            return constant_value(ir.Color(*e.rgb), {})
+        v = self.number(e) if isinstance(e, A.Number) else -self.number(_unparen(e.operand))
+        return constant_value(ir.Color(v, v, v), {})
 
     def const_number(self, e: A.Expr, env: Env, what: str):
         r, g, b = yield from self.constant(e, env, what)
@@ -96,3 +129,15 @@ class ConstantLowering:
         if failed:
             raise _Fail()
         return tuple(entries)
+
+
+def _literal(e):
+    """``e`` without its parentheses where lower makes one colour fragment of
+    it and nothing else: a number, a negated number (-0.0 stays -0.0) or a
+    #rrggbb; None for any other expression."""
+    e = _unparen(e)
+    if isinstance(e, (A.Number, A.HexColor)):
+        return e
+    if isinstance(e, A.Neg) and isinstance(_unparen(e.operand), A.Number):
+        return e
+    return None
