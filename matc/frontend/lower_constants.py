@@ -19,11 +19,8 @@ class ConstantLowering:
     def constant(self, e: A.Expr, env: Env, what: str):
         """Evaluate ``e`` at compile time, with the run-time semantics."""
         e0 = _unparen(e)
-        if isinstance(e0, A.Number):
-            v = self.number(e0)
-            return (v, v, v)
-        if isinstance(e0, A.HexColor):
-            return e0.rgb
+        if _literal(e0) is not None:
+            return self.literal_value(e0)
         if isinstance(e0, A.BinOp):
             left, right = _literal(e0.left), _literal(e0.right)
             if left is not None and right is not None:
@@ -67,11 +64,12 @@ class ConstantLowering:
         return constant_value(op, {1: a, 2: b})
 
     def literal_value(self, e) -> tuple:
-        """The value of the colour fragment lower makes of a literal (see _literal)."""
+        """A literal's value (see _literal): the colour fragment's that lower
+        makes of it, whose value is its channels as floats."""
         if isinstance(e, A.HexColor):
-            return constant_value(ir.Color(*e.rgb), {})
+            return e.rgb
         v = self.number(e) if isinstance(e, A.Number) else -self.number(_unparen(e.operand))
-        return constant_value(ir.Color(v, v, v), {})
+        return (v, v, v)
 
     def const_number(self, e: A.Expr, env: Env, what: str):
         r, g, b = yield from self.constant(e, env, what)
