@@ -381,3 +381,62 @@ def test_a_sky_is_seen_between_its_ground_and_zenith():
     refl, trans = ranges_of(Reflection(), Transparency(refraction_index=1.5), context=ctx)
     for r in (refl, trans):
         assert r.channels[2].lo == pytest.approx(0.15, abs=1e-5) and r.channels[2].hi == pytest.approx(0.9, abs=1e-5)
+
+
+def _ramp_sum_leaves_by_walk(frag, fragments):
+    """ramp_sum_leaves as first written: the whole add tree walked, no look
+    at the inputs first (the specification its shortcut must agree with)."""
+    from matc.semantics.arithmetic import is_sum
+    if not is_sum(frag):
+        return None
+    leaves, stack, seen = [], [frag], 0
+    while stack:
+        f = stack.pop()
+        seen += 1
+        if seen > 128:
+            return None
+        if is_sum(f):
+            kids = [fragments.get(r) if r is not None else None for r in (f.data_a, f.data_b)]
+            if any(k is None or k is f for k in kids):
+                return None
+            stack.extend(kids)
+        elif isinstance(f, Ramp) and f.type == RampType.LINEAR and f.points and 0 <= int(f.channel) < 3:
+            leaves.append(f)
+        else:
+            return None
+    return tuple(leaves) if len(leaves) > 1 and len({r.mapping for r in leaves}) == 1 else None
+
+
+def _summed_ramp_sources():
+    from pathlib import Path
+    stdlib = Path(__file__).resolve().parent.parent / "matc" / "data" / "stdlib_materials"
+    yield from ((p.read_text(), str(p)) for p in sorted(stdlib.glob("*.mat")))
+    head = 'material m {\n    u = geometry("map_u", "map_u", "map_u")\n'
+    for expr in ("sin(u * 6)", "sin(u * 6) + u", "u + sin(u * 6) * 2", "sin(u) + sin(u)", "exp(sin(u * 6))",
+                 "sin(u * 6) + cos(u * 6)", "a + b + c"):
+        yield head + f"    a = sin(u)\n    b = a * 2\n    c = a\n    x = {expr}\n    output color(x)\n}}\n", "t.mat"
+
+
+def test_summed_ramps_are_found_as_the_whole_walk_finds_them():
+    from matc.frontend.loader import load_source
+    from matc.passes.ranges import ramp_sum_leaves
+    found = 0
+    for text, path in _summed_ramp_sources():
+        for m in load_source(text, path).materials:
+            for f in m.fragments.values():
+                want = _ramp_sum_leaves_by_walk(f, m.fragments)
+                assert ramp_sum_leaves(f, m.fragments) == want
+                found += want is not None
+    assert found > 5        # the sums of a built-in's ramps were among them
+
+
+@given(materials(max_fragments=12, floats=FLOATS, names=NAMES))
+@SETTINGS
+def test_summed_ramps_of_random_graphs_are_found_as_the_whole_walk_finds_them(material):
+    from matc.passes.ranges import ramp_sum_leaves
+    for f in material.fragments.values():
+        try:
+            want = _ramp_sum_leaves_by_walk(f, material.fragments)
+        except (TypeError, ValueError):     # a channel that is no number: the walk raises, the look may not
+            continue
+        assert ramp_sum_leaves(f, material.fragments) == want

@@ -290,6 +290,12 @@ def ramp_sum_leaves(frag: Fragment, fragments: Mapping[int, Fragment]) -> Option
     a built-in; None otherwise."""
     if not is_sum(frag):
         return None
+    # An input that is neither an add nor a ramp (a + b * c, a chain of adds of
+    # products) is what the walk would stop at, later: without a walk
+    for r in (frag.data_a, frag.data_b):
+        k = fragments.get(r) if r is not None else None
+        if not (is_sum(k) or isinstance(k, Ramp)):
+            return None
     leaves, stack, seen = [], [frag], 0
     while stack:
         f = stack.pop()
@@ -399,10 +405,13 @@ def _memo_key(frag: Fragment, fid: int, got: Mapping[int, Range], leaves: Option
     ramps and their input's range."""
     refs = [getattr(frag, name) for name in link_fields(frag)]
     summed = None if leaves is None else (tuple(fragment_key(r) for r in leaves),
-                                          got.get(leaves[0].mapping, UNBOUNDED))
+                                          got.get(leaves[0].mapping, UNBOUNDED).channels)
     # the links' ids left out (their ranges and repeats are in the key), so
-    # that another material's fragment that computes the same shares the entry
-    return (fragment_key(frag, with_links=False), tuple(got.get(r, UNBOUNDED) if r is not None else None for r in refs),
+    # that another material's fragment that computes the same shares the entry;
+    # a range by its channels (Range's equality), tuples hashed and compared
+    # in C, not by the dataclass's methods
+    return (fragment_key(frag, with_links=False),
+            tuple(got.get(r, UNBOUNDED).channels if r is not None else None for r in refs),
             tuple(refs.index(r) for r in refs), (fid, frag.name) if isinstance(frag, Alternative) else None, summed)
 
 
