@@ -9,7 +9,7 @@ from hypothesis import given, settings, strategies as st
 
 from matc.ir.fragments import Blender, BlendType, Clamp, Color, Material, Output
 from matc.passes import detect_cycles
-from matc.ir.graph import strongly_connected, successors, topological_order
+from matc.ir.graph import shape_of, strongly_connected, successors, topological_order
 
 def add(a, b, **kw):
     return Blender(BlendType.ADD, a, b, **kw)
@@ -73,3 +73,18 @@ def test_components_agree_with_reachability(adj):
 def test_successors_drop_dangling_and_non_id_links():
     m = Material("m", {1: Blender(BlendType.ADD, 2, True, "x"), 2: Blender(BlendType.ADD, 99, 1)})
     assert successors(m) == {1: [2], 2: [1]}
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 10).flatmap(lambda n: st.lists(
+    st.lists(st.integers(0, n - 1), max_size=3), min_size=n, max_size=n)))
+def test_the_shape_says_acyclic_exactly_where_nothing_is_reported(adj):
+    # graph_findings hands detect_cycles the shape lint walks too: acyclic
+    # (every fragment in the order) skips the components, and must be right
+    frags = {i: Blender(BlendType.FADE, *(a + [None] * 3)[:3]) for i, a in enumerate(adj)}
+    m = Material("m", frags)
+    shape = shape_of(m)
+    assert shape.succ == successors(m) and shape.order == topological_order(successors(m))
+    alone = detect_cycles(m)
+    assert shape.acyclic == (alone == [])
+    assert detect_cycles(m, shape) == alone

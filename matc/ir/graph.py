@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import heapq
 from collections import deque
+from dataclasses import dataclass
 from typing import Callable, Hashable, Iterable, Mapping, Optional, Sequence
 
 from matc.ir.fragments import Fragment, Material, Output, fragment_key, link_fields, links
@@ -35,6 +36,26 @@ def successors(material: Material) -> dict[int, list[int]]:
     (dangling links and values that are not ids dropped)."""
     frags = material.fragments
     return {fid: [r for r in links(f) if r in frags] for fid, f in frags.items()}
+
+
+@dataclass(frozen=True)
+class Shape:
+    """A material's successor map and its topological order, made once for
+    the walks of one graph that each need them (the cycle check, the range
+    analysis, the lint rules: graph_findings), not once by each."""
+    succ: dict
+    order: list
+
+    @property
+    def acyclic(self) -> bool:
+        """No fragment is on a cycle (topological_order leaves out every one on
+        a cycle, a self-link's included, and what depends on one)."""
+        return len(self.order) == len(self.succ)
+
+
+def shape_of(material: Material) -> Shape:
+    succ = successors(material)
+    return Shape(succ, topological_order(succ))
 
 
 def users(succ: Succ) -> dict:

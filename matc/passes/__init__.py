@@ -25,6 +25,7 @@ from typing import Callable, Literal, Optional
 
 from matc.diagnostics import Diagnostic, has_errors
 from matc.ir.fragments import Material
+from matc.ir.graph import Shape, shape_of
 from matc.passes.cycles import detect_cycles
 from matc.passes.fold import fold_constants
 from matc.passes.merge import merge_identical
@@ -39,11 +40,13 @@ class Pass:
     run: Callable
     kind: Literal["check", "transform"]
     optimisation: bool      # skipped at -O0
+    #: a check that takes the graph's shape (shape=, matc.ir.graph.Shape)
+    shaped: bool = False
 
 
 PIPELINE: tuple[Pass, ...] = (
     Pass("validate", validate, "check", False),
-    Pass("detect-cycles", detect_cycles, "check", False),
+    Pass("detect-cycles", detect_cycles, "check", False, shaped=True),
     Pass("prune", prune_dead, "transform", True),
     Pass("fold", fold_constants, "transform", True),
     Pass("prune", prune_dead, "transform", True),
@@ -52,19 +55,20 @@ PIPELINE: tuple[Pass, ...] = (
 
 
 def run_pipeline(material: Material, *, optimise: bool = True,
-                 on_pass: Optional[Callable[[str, Material], None]] = None
+                 on_pass: Optional[Callable[[str, Material], None]] = None, shape: Optional[Shape] = None
                  ) -> tuple[Material, list[Diagnostic]]:
     """Run PIPELINE over ``material``: every check, then (if no check reported an
     error, and ``optimise``) every transform.  ``on_pass(name, material)`` is
     called after each pass that ran, with the material as that pass left it
     (checks leave it unchanged).  Returns the final material and the checks'
     diagnostics; on errors, the material is the one passed in, else it is
-    marked ``checked``."""
+    marked ``checked``.  ``shape``: the material's (matc.ir.graph.shape_of),
+    where the caller has it, for the checks that walk it."""
     diagnostics: list[Diagnostic] = []
     for p in PIPELINE:
         if p.kind != "check":
             continue
-        diagnostics.extend(p.run(material))
+        diagnostics.extend(p.run(material, shape=shape) if p.shaped else p.run(material))
         if on_pass is not None:
             on_pass(p.name, material)
     if has_errors(diagnostics):
@@ -85,11 +89,12 @@ def graph_findings(material: Material, context=None) -> list[Diagnostic]:
     (``context``: the bake context the value ranges assume; None: the
     default).  matc lint and matc import both report exactly this."""
     from matc.passes.lint import lint_material
-    _, found = run_pipeline(material, optimise=False)
+    shape = shape_of(material)      # for the cycle check, the ranges and lint: made once
+    _, found = run_pipeline(material, optimise=False, shape=shape)
     # Warnings come with errors: lint says nothing about what stands in for a
     # failed expression (Material.stand_ins), so what it reports is
     # independent of the errors.
-    return found + lint_material(material, context)
+    return found + lint_material(material, context, shape)
 
 
 def writable_problems(material: Material) -> list[Diagnostic]:

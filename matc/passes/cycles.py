@@ -4,9 +4,11 @@ The graph walks are matc.ir.graph's; this pass only words what they find.
 """
 from __future__ import annotations
 
+from typing import Optional
+
 from matc.diagnostics import Diagnostic, Note, diag
 from matc.ir.fragments import Material
-from matc.ir.graph import has_cycle, shortest_cycle, strongly_connected, successors
+from matc.ir.graph import Shape, has_cycle, shortest_cycle, strongly_connected, successors
 from matc.ir.printer import describe
 
 # A cycle longer than this is named by its ends only, and gets this many notes at
@@ -33,15 +35,18 @@ def _name_path(names: list[str]) -> str:
     return " -> ".join(names)
 
 
-def detect_cycles(material: Material) -> list[Diagnostic]:
+def detect_cycles(material: Material, shape: Optional[Shape] = None) -> list[Diagnostic]:
     """E300 for each strongly connected component with a cycle (self-links included),
     once per component, in material order of the component's first fragment.
 
     The message follows the links ("a -> b -> a" means a links to b and b to a)
     along a shortest cycle through the component's first fragment; other members
-    of a tangled component are listed after it."""
+    of a tangled component are listed after it.  ``shape``: the material's
+    (matc.ir.graph.shape_of), where the caller has it."""
+    if shape is not None and shape.acyclic:
+        return []
     frags = material.fragments
-    succ = successors(material)
+    succ = successors(material) if shape is None else shape.succ
     pos = {fid: i for i, fid in enumerate(frags)}
     found = []
     for comp in strongly_connected(succ):

@@ -13,7 +13,7 @@ from matc.diagnostics import Diagnostic, Note, Replacement, diag
 from matc.ir.fragments import (OUTPUT_LABELS, Alternative, Blender, BlendType, Color, Geometry, Material, Span,
                                Texture, is_id, links)
 from matc.ir.printer import describe
-from matc.ir.graph import live, reachable, successors, topological_order
+from matc.ir.graph import Shape, live, reachable, shape_of, successors, topological_order
 from matc.passes.merge import equivalence_classes
 from matc.passes.ranges import value_ranges
 from matc.semantics.table import bitmap_node, geometry_layers
@@ -76,7 +76,7 @@ def closest_name(name: str, known, max_distance: int = 1):
 
 # --------------------------------------------------------------------------- rules
 
-def _dead(material: Material, alive: set[int]) -> list[Diagnostic]:
+def _dead(material: Material, alive: set[int], succ) -> list[Diagnostic]:
     """W400 for fragments no output reaches, except what an unused binding
     accounts for (W401 says that).  One warning per dead root, counting what
     only it keeps alive, rather than one per fragment of a dead subtree."""
@@ -87,7 +87,7 @@ def _dead(material: Material, alive: set[int]) -> list[Diagnostic]:
     dead_set = set(dead)
     unused_roots = [b.fragment for b in material.bindings
                     if b.uses == 0 and is_id(b.fragment) and b.fragment in dead_set]
-    covered = reachable(successors(material), unused_roots)
+    covered = reachable(succ, unused_roots)
     remaining = [fid for fid in dead if fid not in covered]
     remaining_set = set(remaining)
     used_by_dead = {r for fid in dead for r in links(frags[fid])}
@@ -268,12 +268,11 @@ def _clip_detail(r) -> str:
     return ", ".join(parts)
 
 
-def _reads_failed(material: Material) -> set:
+def _reads_failed(material: Material, succ) -> set:
     """The fragments whose value depends on a failed expression's stand-in:
     their ranges say more about the stand-in than about what was written."""
     if not material.failed:
         return set()
-    succ = successors(material)
     out: set = set()
     for fid in topological_order(succ, break_cycles=True):
         if fid in material.failed or any(r in out for r in succ[fid]):
@@ -327,19 +326,21 @@ def _divisor_ranges(material: Material, fid, f, ranges, failed: set) -> list[Dia
                  f.span, [Note("the divisor is here", d.span)])]
 
 
-def lint_material(material: Material, context=None) -> list[Diagnostic]:
+def lint_material(material: Material, context=None, shape: Optional[Shape] = None) -> list[Diagnostic]:
     """Warnings W400-W411 for ``material``: unused bindings first, then the rest in
     fragment order per rule.  ``context``: the bake context (a scene's) the
-    value ranges assume (matc.passes.ranges; None: the default).  Never raises."""
+    value ranges assume (matc.passes.ranges; None: the default); ``shape``:
+    the material's (matc.ir.graph.shape_of), where the caller has it.  Never raises."""
     frags = material.fragments
     out = _unused_bindings(material)
+    shape = shape_of(material) if shape is None else shape     # made once for every walk here
+    succ = shape.succ
     # What failed expressions used is not dead: the errors say what is wrong there.
-    succ = successors(material)     # made once for both
     alive = live(material, succ) | reachable(succ, material.failed)
     if material.outputs():      # without outputs, E207 already says everything is dead
-        out += _dead(material, alive)
-    ranges = value_ranges(material.fragments, context)
-    failed = _reads_failed(material)
+        out += _dead(material, alive, succ)
+    ranges = value_ranges(material.fragments, context, shape)
+    failed = _reads_failed(material, succ)
     for fid, f in frags.items():
         if isinstance(f, (Geometry, Texture)):
             out += _layer_typos(fid, f, material)

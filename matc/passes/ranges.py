@@ -63,7 +63,7 @@ from typing import Mapping, Optional
 from matc.diagnostics import MatcError
 from matc.ir.fragments import (Alternative, Fragment, Output, Ramp, RampType, Texture,
                                fragment_key, link_fields, links)
-from matc.ir.graph import topological_order
+from matc.ir.graph import Shape, topological_order
 from matc.semantics.interval import (EVERYTHING, INF, Interval, ImageBounds, IntervalMath, Scene, Value,
                                      convex_hull, float32_safe)
 from matc.semantics.arithmetic import is_sum
@@ -505,21 +505,28 @@ class RangeAnalysis:
                     stack.append(r)
         return [i for i in fragments if i in out]
 
-    def ranges(self, fragments: Mapping[int, Fragment]) -> dict[int, Range]:
-        """Every fragment's range (outputs excepted)."""
-        succ = {fid: [r for r in links(f) if r in fragments] if isinstance(f, Fragment) else []
-                for fid, f in fragments.items() if not self._fresh(fragments, fid)}
-        for fid in succ:
-            self._got.pop(fid, None)
-        self._compute(fragments, topological_order(succ))
+    def ranges(self, fragments: Mapping[int, Fragment], shape: Optional[Shape] = None) -> dict[int, Range]:
+        """Every fragment's range (outputs excepted); ``shape``: the shape of
+        the material these fragments are (matc.ir.graph.shape_of), where the
+        caller has it: its order is the one made here when nothing is known yet."""
+        if shape is not None and not self._got:
+            order = shape.order
+        else:
+            succ = {fid: [r for r in links(f) if r in fragments] if isinstance(f, Fragment) else []
+                    for fid, f in fragments.items() if not self._fresh(fragments, fid)}
+            for fid in succ:
+                self._got.pop(fid, None)
+            order = topological_order(succ)
+        self._compute(fragments, order)
         return {fid: self._got.get(fid, UNBOUNDED) for fid, f in fragments.items()
                 if isinstance(f, Fragment) and not isinstance(f, Output)}
 
 
-def value_ranges(fragments: Mapping[int, Fragment], context=None) -> dict[int, Range]:
+def value_ranges(fragments: Mapping[int, Fragment], context=None, shape: Optional[Shape] = None) -> dict[int, Range]:
     """Every fragment's :class:`Range` (outputs excepted) under ``context``
-    (a BakeContext, or None: see the module text).  Pure; never raises."""
-    return RangeAnalysis(context).ranges(fragments)
+    (a BakeContext, or None: see the module text); ``shape``: see
+    RangeAnalysis.ranges.  Pure; never raises."""
+    return RangeAnalysis(context).ranges(fragments, shape)
 
 
 def range_of(fragments: Mapping[int, Fragment], fid: int, context=None) -> Range:
