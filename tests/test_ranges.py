@@ -440,3 +440,25 @@ def test_summed_ramps_of_random_graphs_are_found_as_the_whole_walk_finds_them(ma
         except (TypeError, ValueError):     # a channel that is no number: the walk raises, the look may not
             continue
         assert ramp_sum_leaves(f, material.fragments) == want
+
+
+def test_memo_keys_never_meet_another_ranges_number(monkeypatch):
+    # memo keys name an input's range by a number (ranges._number); a table
+    # of numbers emptied (full, in a long server) while _SHARED keeps keys
+    # made before must never let an old number name another range
+    import matc.passes.ranges as R
+
+    def squared(c):         # x * x of one input: the key holds its number twice
+        return value_ranges({1: Color(red=c, green=c, blue=c), 2: Blender(type=BlendType.MULTIPLY, data_a=1,
+                                                                          data_b=1)})[2]
+    R._SHARED.clear()
+    assert squared(0.5) == Range.of(Interval(0.25, 0.25))
+    R._NUMBERS.clear()
+    R._NUMBERS[UNBOUNDED.channels] = R._UNBOUNDED_NUMBER
+    assert squared(3.0) == Range.of(Interval(9.0, 9.0))
+    assert squared(0.5) == Range.of(Interval(0.25, 0.25))
+    # and the table stays bounded
+    monkeypatch.setattr(R, "_SHARED_MOST", 3)
+    for c in (1.0, 2.0, 4.0, 8.0, 16.0):
+        assert squared(c) == Range.of(Interval(c * c, c * c))
+    assert len(R._NUMBERS) <= 3 and R._NUMBERS[UNBOUNDED.channels] == 0

@@ -56,6 +56,7 @@ either path of an alternative possible: what holds before a renderer chose.
 """
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from typing import Mapping, Optional
@@ -398,29 +399,48 @@ def _meaning_range(frag: Fragment, fid: int, ns: IntervalMath, got: Mapping[int,
     return result
 
 
-def _memo_key(frag: Fragment, fid: int, got: Mapping[int, Range], leaves: Optional[tuple]) -> tuple:
+def _memo_key(frag: Fragment, fid: int, numbers: Mapping[int, int], leaves: Optional[tuple]) -> tuple:
     """What a fragment's range depends on: what it computes, its inputs'
-    ranges, which of its links name one input (x * x), for an alternative,
-    which it is (a scene chooses per fragment), and for summed ramps, the
-    ramps and their input's range."""
+    ranges (by their numbers, _number; an input not computed is UNBOUNDED's),
+    which of its links name one input (x * x), for an alternative, which it
+    is (a scene chooses per fragment), and for summed ramps, the ramps and
+    their input's range."""
     refs = [getattr(frag, name) for name in link_fields(frag)]
     summed = None if leaves is None else (tuple(fragment_key(r) for r in leaves),
-                                          got.get(leaves[0].mapping, UNBOUNDED).channels)
+                                          numbers.get(leaves[0].mapping, _UNBOUNDED_NUMBER))
     # the links' ids left out (their ranges and repeats are in the key), so
-    # that another material's fragment that computes the same shares the entry;
-    # a range by its channels (Range's equality), tuples hashed and compared
-    # in C, not by the dataclass's methods
+    # that another material's fragment that computes the same shares the entry
     return (fragment_key(frag, with_links=False),
-            tuple(got.get(r, UNBOUNDED).channels if r is not None else None for r in refs),
-            tuple(refs.index(r) for r in refs), (fid, frag.name) if isinstance(frag, Alternative) else None, summed)
+            tuple([numbers.get(r, _UNBOUNDED_NUMBER) if r is not None else None for r in refs]),
+            tuple([refs.index(r) for r in refs]), (fid, frag.name) if isinstance(frag, Alternative) else None, summed)
 
 
 #: The ranges computed in the default context, by memo key (RangeAnalysis):
 #: a range is a function of its key alone there (fragment ids matter only to
 #: alternatives, whose key holds theirs), so analyses may share them.
+#: Each entry is (the range, its number).
 _SHARED: dict = {}
 #: Entries kept at most (then all are dropped): bounds the memory of a long server.
 _SHARED_MOST = 200_000
+
+#: A number for each range value met (by its channels), which memo keys hold
+#: instead of the range: an int hashes and compares at once, three intervals
+#: do not.  A number is never given again, so equal numbers are equal ranges
+#: always, and a key made before the table was emptied can only miss.
+_NUMBERS: dict = {}
+_NEXT_NUMBER = itertools.count(1)
+_UNBOUNDED_NUMBER = 0
+_NUMBERS[UNBOUNDED.channels] = _UNBOUNDED_NUMBER
+
+
+def _number(r: Range) -> int:
+    n = _NUMBERS.get(r.channels)
+    if n is None:
+        if len(_NUMBERS) >= _SHARED_MOST:
+            _NUMBERS.clear()
+            _NUMBERS[UNBOUNDED.channels] = _UNBOUNDED_NUMBER
+        n = _NUMBERS[r.channels] = next(_NEXT_NUMBER)
+    return n
 
 
 class RangeAnalysis:
@@ -438,6 +458,7 @@ class RangeAnalysis:
         self.context = context
         self._ns = IntervalMath(_ContextScene(context if context is not None else BakeContext()))
         self._got: dict[int, Range] = {}
+        self._numbers: dict[int, int] = {}      # the number of each range in _got (_number)
         self._of: dict[int, Fragment] = {}      # the fragment each range in _got is of
         # a fragment's memo key -> its range; in the default context shared by
         # every analysis in the process, since a file's materials compute the
@@ -453,12 +474,14 @@ class RangeAnalysis:
             if not isinstance(frag, Fragment) or isinstance(frag, Output):
                 continue
             leaves = ramp_sum_leaves(frag, fragments)
-            key = _memo_key(frag, fid, self._got, leaves)
-            if key not in self._known:
+            key = _memo_key(frag, fid, self._numbers, leaves)
+            known = self._known.get(key)
+            if known is None:
                 if len(self._known) >= _SHARED_MOST:
                     self._known.clear()
-                self._known[key] = _fragment_range(frag, fid, self._ns, self._got, self.context, leaves)
-            self._got[fid] = self._known[key]
+                r = _fragment_range(frag, fid, self._ns, self._got, self.context, leaves)
+                known = self._known[key] = (r, _number(r))
+            self._got[fid], self._numbers[fid] = known
             self._of[fid] = frag
 
     def range_of(self, fragments: Mapping[int, Fragment], fid: int) -> Range:
@@ -474,6 +497,7 @@ class RangeAnalysis:
                 continue
             f = fragments[i]
             self._got.pop(i, None)
+            self._numbers.pop(i, None)
             succ[i] = [r for r in links(f) if r in fragments and not self._fresh(fragments, r)] \
                 if isinstance(f, Fragment) else []
             stack.extend(succ[i])
@@ -516,6 +540,7 @@ class RangeAnalysis:
                     for fid, f in fragments.items() if not self._fresh(fragments, fid)}
             for fid in succ:
                 self._got.pop(fid, None)
+                self._numbers.pop(fid, None)
             order = topological_order(succ)
         self._compute(fragments, order)
         return {fid: self._got.get(fid, UNBOUNDED) for fid, f in fragments.items()
