@@ -88,3 +88,29 @@ def test_the_shape_says_acyclic_exactly_where_nothing_is_reported(adj):
     alone = detect_cycles(m)
     assert shape.acyclic == (alone == [])
     assert detect_cycles(m, shape) == alone
+
+
+def _earliest_ready_first(succ):
+    """topological_order's specification, step by step: whenever several nodes
+    are ready, the earliest in the graph's order; nodes on or behind a cycle left out."""
+    nodes, done, order = list(succ), set(), []
+    while True:
+        ready = [n for n in nodes if n not in done and all(r in done for r in succ[n])]
+        if not ready:
+            return order
+        done.add(ready[0])
+        order.append(ready[0])
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 12).flatmap(lambda n: st.tuples(
+    st.lists(st.lists(st.integers(0, n - 1), max_size=3), min_size=n, max_size=n),
+    st.permutations(range(n)), st.booleans())))
+def test_topological_order_is_the_earliest_ready_first(case):
+    adj, perm, ordered = case
+    # ordered: links to earlier nodes only, in key order (what lowering makes: the quick path);
+    # else any graph, cycles too, its keys in any order
+    succ = {i: sorted({r for r in a if r < i}) if ordered else list(dict.fromkeys(a)) for i, a in enumerate(adj)}
+    if not ordered:
+        succ = {perm[i]: [perm[r] for r in succ[i]] for i in range(len(adj))}
+    assert topological_order(succ) == _earliest_ready_first(succ)

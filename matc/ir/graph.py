@@ -77,6 +77,10 @@ def topological_order(succ: Succ, *, break_cycles: bool = False) -> list:
     graph has a deterministic order (for writers of invalid graphs)."""
     nodes = list(succ)
     index = {n: i for i, n in enumerate(nodes)}
+    # Already in dependency order (what lowering makes): then the earliest
+    # ready node is always the next one, and the order is the graph's own
+    if all(index[r] < i for i, outs in enumerate(succ.values()) for r in outs):
+        return nodes
     pending = {}
     by = users(succ)
     for n, outs in succ.items():
