@@ -74,9 +74,10 @@ class ConstantLowering:
     def const_number(self, e: A.Expr, env: Env, what: str):
         r, g, b = yield from self.constant(e, env, what)
         # by bit pattern, as fragment_key compares colours: -0.0 is not 0.0, NaN is NaN
-        red = ir.float_bits(r)
-        if ir.float_bits(g) != red or ir.float_bits(b) != red:
-            self.fail("E107", f"{what} must be a single number, not a colour", e.span)
+        if not (g is r and b is r):     # one float thrice (a literal's value) is a number
+            red = ir.float_bits(r)
+            if ir.float_bits(g) != red or ir.float_bits(b) != red:
+                self.fail("E107", f"{what} must be a single number, not a colour", e.span)
         return r
 
     def ramp_points(self, e: A.Call, env):
