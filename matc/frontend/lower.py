@@ -242,6 +242,11 @@ class MaterialLowering(BindingLowering, CallLowering, ConstantLowering):
 
     def lower(self, e: A.Expr, env: Env, bld: Builder):
         """A generator that lowers ``e`` (a fragment id); run it with ``drive``."""
+        # the commonest first (a file's names, then calls: half and a quarter of what it lowers)
+        if isinstance(e, A.Name):
+            return (yield from self.lower_name(e, env, bld))
+        if isinstance(e, A.Call):
+            return (yield from self.lower_call(e, env, bld))
         if isinstance(e, A.Paren):
             return (yield (e.inner, env, bld))
         if isinstance(e, A.Number):
@@ -271,10 +276,6 @@ class MaterialLowering(BindingLowering, CallLowering, ConstantLowering):
             if failed:
                 raise _Fail()
             return bld.add(ir.Blender(ir.BlendType[BLEND_SYMBOLS[e.op]], a, b, None, span=e.span))
-        if isinstance(e, A.Name):
-            return (yield from self.lower_name(e, env, bld))
-        if isinstance(e, A.Call):
-            return (yield from self.lower_call(e, env, bld))
         if isinstance(e, A.String):
             self.fail("E107", "a string is not a colour; strings name layers and labels", e.span)
         if isinstance(e, A.ListExpr):
