@@ -97,6 +97,12 @@ def ramp_position_problem(pts) -> Optional[tuple[str, str]]:
     return None
 
 
+_CLASSES = frozenset(FRAGMENT_CLASSES.values())
+#: per fragment class, what _Checker.fragment reads of each wire field: (name,
+#: kind, enum, whether it has no range, the field), made once, not per fragment
+_PLANS: dict = {}
+
+
 class _Checker:
     def __init__(self, material: Material, strict: bool):
         self.frags = material.fragments
@@ -110,25 +116,28 @@ class _Checker:
     def fragment(self, fid, frag):
         if not is_id(fid):
             self.report("E200", fid, frag, f"fragment id {_show(fid)} is not an integer")
-        if not isinstance(frag, Fragment) or type(frag) not in FRAGMENT_CLASSES.values():
-            self.report("E200", fid, frag, f"{_show(frag)} is not a fragment")
-            return
+        plan = _PLANS.get(type(frag))
+        if plan is None:
+            if not isinstance(frag, Fragment) or type(frag) not in _CLASSES:
+                self.report("E200", fid, frag, f"{_show(frag)} is not a fragment")
+                return
+            plan = _PLANS[type(frag)] = tuple((wf.name, wf.kind, wf.enum, wf.range is None, wf)
+                                              for wf in wire_fields(frag))
         frags = self.frags
-        for wf in wire_fields(frag):
-            v = getattr(frag, wf.name)
+        for name, kind, enum, no_range, wf in plan:
+            v = getattr(frag, name)
             # Fast paths for the common, valid case: a big graph is 100k of these.
-            kind = wf.kind
             if kind == REF:
                 if v is None or (type(v) is int and v in frags and type(frags[v]) is not Output):
                     continue
             elif kind == REAL:
-                if type(v) is float and (wf.range is None or not self.strict):
+                if type(v) is float and (no_range or not self.strict):
                     continue
             elif kind == NAME:
                 if type(v) is str and len(v) <= NAME_MAX_BYTES and v.isascii() and "\0" not in v:
                     continue
             elif kind == ENUM:
-                if type(v) is wf.enum:
+                if type(v) is enum:
                     continue
             elif kind == BOOL:
                 if v is True or v is False:
