@@ -90,7 +90,9 @@ class CallLowering:
         origin = self.scope.fn_origin.get(fn.name)
         if origin:
             self.scope.used_imports.add(origin)
-        params = tuple(Param(n, "frag") for n, _ in fn.params)
+        params = self.scope.fn_params.get(fn)
+        if params is None:      # made once per function and module, not at every call
+            params = self.scope.fn_params[fn] = tuple(Param(n, "frag") for n, _ in fn.params)
         args, bound = self.bind_args(f"function '{fn.name}'", params, e.args, e.span, self.recovers(env))
         if not bound:
             raise _Fail()

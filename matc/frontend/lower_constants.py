@@ -13,6 +13,10 @@ from matc.frontend.builtins import BLEND_SYMBOLS
 from matc.frontend.lower_types import Builder, Env, _Fail, _unparen
 
 
+#: the blender lower makes of each operator, reading fragments 1 and 2 (literal_binop)
+_OPERATORS = {sym: ir.Blender(ir.BlendType[name], 1, 2, None) for sym, name in BLEND_SYMBOLS.items()}
+
+
 class ConstantLowering:
     """The constant-evaluating part of MaterialLowering (mixed into it)."""
 
@@ -60,8 +64,7 @@ class ConstantLowering:
         b = self.literal_value(right)
         if failed:
             raise _Fail()
-        op = ir.Blender(ir.BlendType[BLEND_SYMBOLS[e.op]], 1, 2, None)
-        return constant_value(op, {1: a, 2: b})
+        return constant_value(_OPERATORS[e.op], {1: a, 2: b})
 
     def literal_value(self, e) -> tuple:
         """A literal's value (see _literal): the colour fragment's that lower

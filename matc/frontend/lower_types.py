@@ -69,6 +69,7 @@ class ModuleScope:
     def __init__(self):
         self.fns: dict[str, A.FnDecl] = {}
         self.fn_origin: dict[str, str] = {}       # fn name -> import path it came from ('' = local)
+        self.fn_params: dict = {}                 # A.FnDecl -> its parameters as bind_args takes them
         self.used_imports: set = set()
 
 
