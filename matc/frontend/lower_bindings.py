@@ -110,10 +110,9 @@ class BindingLowering:
             self.resolved[cycle[0]] = i = self.stand_in(first.expr.span)
             self.main.fragments[i] = _renamed(self.main.fragments[i], names[0])
         mapping = {pid: self.root_of(n) for n, pid in self.placeholder.items()}
-        out = {}
-        for i, f in self.main.fragments.items():
-            out[i] = ir.relink(f, mapping) if any(r < 0 for r in ir.links(f)) else f
-        return out
+        # relink gives the fragment itself where no link is a placeholder (the
+        # only negative ids), without a list of its links made to ask first
+        return {i: ir.relink(f, mapping) for i, f in self.main.fragments.items()}
 
     def failed(self, frags: dict) -> frozenset:
         """Material.failed: the stand-ins, what failed expressions made before
