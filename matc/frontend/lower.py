@@ -125,9 +125,9 @@ class MaterialLowering(BindingLowering, CallLowering, ConstantLowering):
                                    "number (a larger --approx-error needs fewer ramps)", self.decl.span)
                 return None
         # A binding the parser made of a placeholder alone is no binding of the author's.
-        bindings = tuple(ir.Binding(n, self.root_of(n), b.name_span, self.uses[n])
-                         for n, b in self.bindings.items()
-                         if self.root_of(n) is not None and not _is_placeholder(b.expr))
+        roots = {n: self.root_of(n) for n in self.bindings}
+        bindings = tuple(ir.Binding(n, roots[n], b.name_span, self.uses[n]) for n, b in self.bindings.items()
+                         if roots[n] is not None and not _is_placeholder(b.expr))
         return ir.Material(self.decl.name, frags, self.decl.span, bindings, ids_written=False,
                            failed=self.failed(frags), field_spans=self.field_spans,
                            approximations=tuple(self.fitted))

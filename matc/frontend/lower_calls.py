@@ -15,6 +15,11 @@ from matc.frontend.lower_builtins import constants_problem, make_builtin, neutra
 from matc.frontend.lower_types import _DEFAULT, Builder, Env, Thunk, _Fail, _suggest, _unparen, _word
 
 
+#: the built-ins with a string parameter (a layer name, a label): the others
+#: have no field span to keep
+_WITH_STRINGS = frozenset(b.name for b in BUILTINS.values() if any(p.kind == "str" for p in b.params))
+
+
 class CallLowering:
     """The call-lowering part of MaterialLowering (mixed into it)."""
 
@@ -56,7 +61,7 @@ class CallLowering:
             ok = False
         if ok:
             i = make_builtin(e.func, v, points, e.span, bld, self.pending)
-            if bld is self.main:
+            if bld is self.main and b.name in _WITH_STRINGS:
                 self.field_spans.update(((i, p.name), args[p.name].span) for p in b.params
                                         if p.kind == "str" and isinstance(args.get(p.name), A.String))
             return i
