@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import heapq
 from collections import deque
+from dataclasses import dataclass
 from typing import Callable, Hashable, Iterable, Mapping, Optional, Sequence
 
 from matc.ir.fragments import Fragment, Material, Output, fragment_key, link_fields, links
@@ -37,6 +38,26 @@ def successors(material: Material) -> dict[int, list[int]]:
     return {fid: [r for r in links(f) if r in frags] for fid, f in frags.items()}
 
 
+@dataclass(frozen=True)
+class Shape:
+    """A material's successor map and its topological order, made once for
+    the walks of one graph that each need them (the cycle check, the range
+    analysis, the lint rules: graph_findings), not once by each."""
+    succ: dict
+    order: list
+
+    @property
+    def acyclic(self) -> bool:
+        """No fragment is on a cycle (topological_order leaves out every one on
+        a cycle, a self-link's included, and what depends on one)."""
+        return len(self.order) == len(self.succ)
+
+
+def shape_of(material: Material) -> Shape:
+    succ = successors(material)
+    return Shape(succ, topological_order(succ))
+
+
 def users(succ: Succ) -> dict:
     """For every node, the nodes that link to it (once per link), in graph order."""
     out: dict = {n: [] for n in succ}
@@ -56,6 +77,10 @@ def topological_order(succ: Succ, *, break_cycles: bool = False) -> list:
     graph has a deterministic order (for writers of invalid graphs)."""
     nodes = list(succ)
     index = {n: i for i, n in enumerate(nodes)}
+    # Already in dependency order (what lowering makes): then the earliest
+    # ready node is always the next one, and the order is the graph's own
+    if all(index[r] < i for i, outs in enumerate(succ.values()) for r in outs):
+        return nodes
     pending = {}
     by = users(succ)
     for n, outs in succ.items():
