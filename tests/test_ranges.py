@@ -196,6 +196,25 @@ def test_ramp_is_the_hull_of_the_colours_it_reaches():
     assert r.channels[0] == Interval(0.5, 1.0) and r.channels[1] == Interval(0.25, 1.0)
 
 
+def test_a_ramp_is_bounded_as_float32_holds_its_points():
+    """Found by test_every_value_lies_within_its_range: float64 and float32
+    read a ramp's points apart.  1e308 and -3.4028235677973366e38 are finite
+    in float64 and opposite infinities in float32, mixed there into NaN; a
+    position of 4e-286 is 0 in float32, on the point before it, so an input of
+    0 takes that point's colour there and the one before's in float64."""
+    big = (RampPoint(0.0, 0.0, 0.0, 1e308), RampPoint(1.0, 0.0, 0.0, -3.4028235677973366e38))
+    uv, r = ranges_of(UV, Ramp(type=RampType.LINEAR, mapping=1, points=big))
+    assert r.channels[2].may_nan
+    tiny = (RampPoint(-1.0, 0, 0, 0), RampPoint(0.0, 0, 0, 0), RampPoint(4.1963342344981995e-286, 0, 0, 2.0),
+            RampPoint(6.0, 0, 0, 0))
+    for kind in RampType:
+        zero, r = ranges_of(Color(red=0.0, green=0.0, blue=0.0), Ramp(type=kind, mapping=1, points=tiny))
+        assert r.channels[2].hi >= 2.0, kind
+    pts = tiny[:2] + (RampPoint(4.1963342344981995e-286, 0, 0, math.inf),) + tiny[3:]
+    zero, r = ranges_of(Color(red=0.0, green=0.0, blue=0.0), Ramp(type=RampType.SQUARE, mapping=1, points=pts))
+    assert r.channels[2].hi == math.inf
+
+
 def test_a_fade_of_two_colours_stays_between_them():
     uv, n, a, b, f = ranges_of(UV, Noise(mapping=1), Color(red=0, green=0.2, blue=1),
                                Color(red=1, green=0.7, blue=1), Blender(type=BlendType.FADE, data_a=3, data_b=4,

@@ -66,7 +66,7 @@ from matc.ir.fragments import (Alternative, Fragment, Output, Ramp, RampType, Te
                                fragment_key, link_fields, links)
 from matc.ir.graph import Shape, topological_order
 from matc.semantics.interval import (EVERYTHING, INF, Interval, ImageBounds, IntervalMath, Scene, Value,
-                                     convex_hull, float32_safe)
+                                     convex_hull, float32_safe, to_float32, FLOAT32_BIG)
 from matc.semantics.arithmetic import is_sum
 from matc.semantics.table import value
 from matc.semantics.xp import BLACK
@@ -225,29 +225,20 @@ def _image_channel(src, layer: str) -> Optional[int]:
 
 def _ramp_bound(frag: Ramp, x: Range) -> Optional[Range]:
     """Within the colours of the points the input can reach, for ramps whose
-    colours and segment lengths are finite; NaN only from a NaN input."""
+    colours are finite in float32 too (1e308 is an infinity there, and +inf
+    mixed with -inf NaN) and whose segment lengths are finite; NaN only from
+    a NaN input."""
     pts = frag.points
     pos = [p.pos for p in pts]
-    if not pts or not all(math.isfinite(c) for p in pts for c in p.rgb) \
+    if not pts or not all(-FLOAT32_BIG <= c <= FLOAT32_BIG for p in pts for c in p.rgb) \
             or not all(math.isfinite(b - a) for a, b in zip(pos, pos[1:]) if math.isfinite(a) and math.isfinite(b)):
         return None
     if not 0 <= int(frag.channel) < 3:          # an undefined channel (an invalid graph): no bound
         return None
     v = x.channels[int(frag.channel)]
-    ordered = all(a < b for a, b in zip(pos, pos[1:]))
-    if v.empty:
-        reach = set()
-    elif not ordered:
-        reach = set(range(len(pts)))
-    else:
-        reach = {0} if v.lo <= pos[0] else set()
-        if v.hi >= pos[-1]:
-            reach.add(len(pts) - 1)
-        for i in range(len(pts) - 1):
-            if v.lo < pos[i + 1] and pos[i] < v.hi:
-                reach.update((i, i + 1))
-            elif v.lo <= pos[i] == v.hi:        # only the segment's start: its own colour
-                reach.add(i)
+    # float32 holds the positions rounded (4e-286 is 0 there, on a point at 0):
+    # what either precision reaches
+    reach = _reached(pos, v) | _reached([to_float32(p) for p in pos], v)
     out = []
     for ch in range(3):
         iv = Interval.of([pts[i].rgb[ch] for i in sorted(reach)])
@@ -259,6 +250,24 @@ def _ramp_bound(frag: Ramp, x: Range) -> Optional[Range]:
             iv = Interval(iv.lo - err, iv.hi + err)
         out.append(Interval(iv.lo, iv.hi, v.may_nan))
     return Range(tuple(out))
+
+
+def _reached(pos: list, v: Interval) -> set:
+    """The points whose colours a ramp of positions ``pos`` takes or mixes for
+    inputs in ``v``."""
+    if v.empty:
+        return set()
+    if not all(a < b for a, b in zip(pos, pos[1:])):
+        return set(range(len(pos)))
+    reach = {0} if v.lo <= pos[0] else set()
+    if v.hi >= pos[-1]:
+        reach.add(len(pos) - 1)
+    for i in range(len(pos) - 1):
+        if v.lo < pos[i + 1] and pos[i] < v.hi:
+            reach.update((i, i + 1))
+        elif v.lo <= pos[i] == v.hi:        # only the segment's start: its own colour
+            reach.add(i)
+    return reach
 
 
 def _texture_bound(frag: Texture, scene: _ContextScene, m: Range) -> Optional[Range]:

@@ -37,6 +37,7 @@ animation) come from a :class:`Scene` that the caller supplies
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 import operator
 from typing import Callable, NamedTuple, Optional, Sequence
@@ -118,6 +119,15 @@ def _number(x: float) -> str:
 #: normal 1.2e-38; rounding differences stay far inside these margins).
 FLOAT32_BIG = 1e38
 FLOAT32_TINY = 1e-36
+
+
+def to_float32(x: float) -> float:
+    """``x`` rounded to the nearest float32 (overflow to inf), as the float32
+    evaluator and a GPU both hold it."""
+    try:
+        return struct.unpack("<f", struct.pack("<f", x))[0]
+    except OverflowError:
+        return math.inf if x > 0 else -math.inf
 
 
 def float32_safe(a: Interval) -> Interval:
@@ -372,12 +382,14 @@ class Value:
 
 
 def wrap(x) -> Value:
-    """A namespace value from a value, an interval or a number."""
+    """A namespace value from a value, an interval or a number.  A number is
+    what float32 makes of it too (float32_safe): 1e308 is finite in float64
+    and an infinity in a bake, where a ramp mixing it with -1e308 is NaN."""
     if isinstance(x, Value):
         return x
     if isinstance(x, Interval):
         return Value(x)
-    return Value(Interval.point(x))
+    return Value(float32_safe(Interval.point(x)))
 
 
 def _mix(a: Value, b: Value) -> Optional[Interval]:
@@ -441,6 +453,15 @@ class Scene:
         raise NotImplementedError
 
 
+def _segments(iv: Interval, positions) -> set:
+    hits = {i for i in range(len(positions) - 1)
+            if not iv.empty and iv.lo < positions[i + 1] and positions[i] <= iv.hi
+            and positions[i] < positions[i + 1]}
+    outside = iv.may_nan or iv.empty or not (positions[0] <= iv.lo and iv.hi < positions[-1]) \
+        or any(not positions[i] < positions[i + 1] for i in range(len(positions) - 1))
+    return hits | ({-1} if outside or not hits else set())
+
+
 class IntervalMath:
     """matc.semantics' ``xp`` over :class:`Value` objects (see the module text)."""
 
@@ -450,7 +471,7 @@ class IntervalMath:
     # -- arithmetic -------------------------------------------------------
     @staticmethod
     def const(x) -> Value:
-        return Value(Interval.point(x))
+        return wrap(x)
 
     @staticmethod
     def div(a, b) -> Value:
@@ -500,21 +521,18 @@ class IntervalMath:
 
     @staticmethod
     def segment(v, positions) -> Value:
-        """Which segments [p_i, p_i+1) ``v`` can fall in, and -1 if none."""
+        """Which segments [p_i, p_i+1) ``v`` can fall in, and -1 if none: at
+        the positions and at their float32 roundings (4e-286 is 0 there)."""
         iv = wrap(v).iv
-        hits = [i for i in range(len(positions) - 1)
-                if not iv.empty and iv.lo < positions[i + 1] and positions[i] <= iv.hi
-                and positions[i] < positions[i + 1]]
-        outside = iv.may_nan or iv.empty or not (positions[0] <= iv.lo and iv.hi < positions[-1]) \
-            or any(not positions[i] < positions[i + 1] for i in range(len(positions) - 1))
-        return Value(Interval.of(hits + ([-1] if outside or not hits else [])))
+        return Value(Interval.of(sorted(_segments(iv, positions) | _segments(iv, [to_float32(p) for p in positions]))))
 
     @staticmethod
     def take(seq, i) -> Value:
         iv = wrap(i).iv
         lo = max(int(iv.lo), 0) if not iv.empty else 0
         hi = min(int(iv.hi), len(seq) - 1) if not iv.empty else -1
-        return Value(Interval.of(seq[lo:hi + 1]) if hi >= lo else Interval(INF, -INF))
+        # the entries as float32 holds them too (wrap): a ramp's colours and positions
+        return Value(float32_safe(Interval.of(seq[lo:hi + 1])) if hi >= lo else Interval(INF, -INF))
 
     # -- integers (the bitmap look-up's indices) ---------------------------
     @staticmethod

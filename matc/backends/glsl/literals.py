@@ -10,16 +10,9 @@ from __future__ import annotations
 import math
 import struct
 
+from matc.semantics.interval import to_float32  # noqa: F401 (glsl's name for it too)
+
 NAN = "uintBitsToFloat(0x7fc00000u)"
-
-
-def to_float32(x: float) -> float:
-    """``x`` rounded to the nearest float32 (overflow to inf), as the float32
-    evaluator and a GPU both hold it."""
-    try:
-        return struct.unpack("<f", struct.pack("<f", x))[0]
-    except OverflowError:
-        return float("inf") if x > 0 else float("-inf")
 
 
 def float32_bits(x: float) -> int:
