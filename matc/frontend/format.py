@@ -42,7 +42,7 @@ class _Layout(ExprLayout):
         out: list[str] = []
         items = self.module.items
         for k, item in enumerate(items):
-            box = self.box[id(item)]
+            box = self.box(item)
             if k > 0:
                 both_imports = isinstance(item, A.ImportDecl) and isinstance(items[k - 1], A.ImportDecl)
                 if not both_imports or self._item_blank(item):
@@ -57,12 +57,11 @@ class _Layout(ExprLayout):
         return "\n".join(out).rstrip("\n") + "\n" if out else ""
 
     def _item_blank(self, item) -> bool:
-        box = self.box[id(item)]
+        box = self.box(item)
         genuine = [b for _, b in box.leading if b is not None]
         if genuine:
             return genuine[0]
-        tok = self.toks[self._start_idx(item)]
-        return self.blank_before(item, tok.line)
+        return self.blank_before(item, self.start_line(item))
 
     def item(self, item) -> str:
         if isinstance(item, A.ImportDecl):
@@ -87,7 +86,7 @@ class _Layout(ExprLayout):
                 prefix = f"output {mem.label}"
                 text = INDENT + prefix + self.args_text(("args", id(mem)), mem.args, INDENT,
                                                          len(INDENT) + len(prefix))
-            out.append(text + self.trail(self.box[id(mem)]))
+            out.append(text + self.trail(self.box(mem)))
         self.footer_lines(out, key, INDENT, bool(m.members))
         out.append("}")
         return "\n".join(out)

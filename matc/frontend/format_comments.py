@@ -17,14 +17,12 @@ from matc.diagnostics import new_span
 from matc.frontend import ast as A
 
 
-class _Tok(NamedTuple):
-    """One code token (a tuple: a big file has a million)."""
-    value: str
-    type: str
-    line: int
-    col: int
-    end_line: int
-    end_col: int
+# A code token is the (type, text, line, column, end line, end column) tuple
+# the lexer gives (matc.frontend.parser.lex_layout), kept as it is: a big file
+# has a million, and a plain tuple of strings and numbers is one the garbage
+# collector stops tracking (a NamedTuple, a subclass, it tracks for good: in
+# a deep file the full collections walked every token again and again).
+_TYPE, _VALUE, _LINE, _END_LINE = 0, 1, 2, 4
 
 
 class _Anchor(NamedTuple):
@@ -35,13 +33,16 @@ class _Anchor(NamedTuple):
 
 
 class _Box:
-    """Comments attached to one anchor or container (one per anchor: slots
-    and a plain __init__, at half a dataclass's default_factory's cost)."""
+    """Comments attached to one anchor: made only for an anchor a comment is
+    attached to (most have none: _NO_BOX stands for theirs)."""
     __slots__ = ("leading", "trailing")
 
-    def __init__(self):
-        self.leading: list = []                     # (comment, blank_before)
+    def __init__(self, leading=None):
+        self.leading: list = [] if leading is None else leading   # (comment, blank_before)
         self.trailing: Optional[A.Comment] = None
+
+
+_NO_BOX = _Box(())     # the box of every anchor without comments (a tuple: never added to)
 
 
 class CommentPlacement:
@@ -54,17 +55,19 @@ class CommentPlacement:
         # alone (matc.frontend.format_pieces) keeps its tree's spans, not a copy moved to line 1
         self.base = line
         self.lines = text.split("\n")
-        self.toks: list[_Tok] = []
+        self.toks: list[tuple] = []
         self.comment_toks: list[tuple[int, A.Comment]] = []   # (index of the next code token, comment)
         self.start_at: dict[tuple, int] = {}       # (line, column) -> index of the token starting there
         self.end_at: dict[tuple, int] = {}         # (end line, end column) -> index of the token ending there
         self._lex()
         self.anchors: list[_Anchor] = []
-        self.starts: dict[int, list] = {}
-        self.ends: dict[int, list] = {}
+        # token index -> the anchor that starts (ends) there, the first of the
+        # shallowest (the one a comment there goes with)
+        self.starts: dict[int, _Anchor] = {}
+        self.ends: dict[int, _Anchor] = {}
         self.openers: dict[int, tuple] = {}    # token index -> container key
         self.closers: dict[int, tuple] = {}
-        self.box: dict[int, _Box] = {}          # id(anchor node) -> box
+        self._boxes: dict[int, _Box] = {}       # id(anchor node) -> box, where it has comments
         self.header: dict[tuple, A.Comment] = {}
         self.footer: dict[tuple, list] = {}     # container key -> [(comment, blank_before)]
         self.forced: set = set()               # container keys that must be broken
@@ -78,8 +81,9 @@ class CommentPlacement:
     def _lex(self):
         from matc.frontend.parser import lex_layout
         pending: list[A.Comment] = []
-        toks, new, start_at, end_at = self.toks, tuple.__new__, self.start_at, self.end_at
-        for type_, value, line, col, end_line, end_col in lex_layout(self.text, self.base):
+        toks, start_at, end_at = self.toks, self.start_at, self.end_at
+        for tok in lex_layout(self.text, self.base):
+            type_, value, line, col, end_line, end_col = tok
             if type_ == "WS":
                 continue
             if type_ == "COMMENT":
@@ -89,7 +93,7 @@ class CommentPlacement:
                 self.comment_toks += [(len(toks), c) for c in pending]
                 pending = []
             start_at[line, col] = end_at[end_line, end_col] = len(toks)
-            toks.append(new(_Tok, (value, type_, line, col, end_line, end_col)))
+            toks.append(tok)
         for c in pending:
             self.comment_toks.append((len(self.toks), c))
 
@@ -125,11 +129,11 @@ class CommentPlacement:
         if self.match_of is None:
             self.match_of, open_at = {}, []
             for j, t in enumerate(self.toks):
-                if t.type == "STRING":
+                if t[_TYPE] == "STRING":
                     continue
-                if t.value in ("(", "[", "{"):
+                if t[_VALUE] in ("(", "[", "{"):
                     open_at.append(j)
-                elif t.value in (")", "]", "}"):
+                elif t[_VALUE] in (")", "]", "}"):
                     if not open_at:
                         raise AssertionError("unbalanced brackets")
                     self.match_of[open_at.pop()] = j
@@ -142,14 +146,15 @@ class CommentPlacement:
         toks = self.toks
         if end + 1 < len(toks):
             after = toks[end + 1]
-            if after.value == "," and after.type == "COMMA":
+            if after[_VALUE] == "," and after[_TYPE] == "COMMA":
                 end += 1
         a = tuple.__new__(_Anchor, (node, start, end, depth))
         self.anchors.append(a)
-        self.starts.setdefault(start, []).append(a)
-        self.ends.setdefault(end, []).append(a)
+        for at, i in ((self.starts, start), (self.ends, end)):
+            got = at.get(i)
+            if got is None or depth < got.depth:
+                at[i] = a
         i = id(node)
-        self.box[i] = _Box()
         self.start_of[i] = start
         self.container_of[i] = container
 
@@ -219,12 +224,11 @@ class CommentPlacement:
         inner: list = []
         for nxt, c in self.comment_toks:
             prev = nxt - 1
-            trailing = prev >= 0 and self.toks[prev].end_line == c.span.line
+            trailing = prev >= 0 and self.toks[prev][_END_LINE] == c.span.line
             if trailing:
-                got = self.ends.get(prev)
-                if got:
-                    a = min(got, key=lambda a: a.depth)
-                    b = self.box[id(a.node)]
+                a = self.ends.get(prev)
+                if a is not None:
+                    b = self._box_for(a.node)
                     if b.trailing is None:
                         b.trailing = c
                         self.force_parent(a.node)
@@ -235,10 +239,9 @@ class CommentPlacement:
                     self.forced.add(key)
                     continue
             else:
-                got = self.starts.get(nxt)
-                if got:
-                    a = min(got, key=lambda a: a.depth)
-                    self.box[id(a.node)].leading.append((c, self._blank(c, prev)))
+                a = self.starts.get(nxt)
+                if a is not None:
+                    self._box_for(a.node).leading.append((c, self._blank(c, prev)))
                     self.force_parent(a.node)
                     continue
                 if nxt in self.closers or nxt == len(self.toks):
@@ -251,15 +254,32 @@ class CommentPlacement:
             if host is None:   # pragma: no cover - every token is inside some item
                 self.footer.setdefault(("file",), []).append((c, False))
                 continue
-            self.box[id(host.node)].leading.append((c, None))   # None: hoisted, placed last
+            self._box_for(host.node).leading.append((c, None))   # None: hoisted, placed last
             self.force_parent(host.node)
+
+    def box(self, node) -> _Box:
+        """The comments attached to anchor ``node`` (KeyError: not an anchor)."""
+        i = id(node)
+        got = self._boxes.get(i)
+        if got is not None:
+            return got
+        if i not in self.start_of:
+            raise KeyError(i)
+        return _NO_BOX
+
+    def _box_for(self, node) -> _Box:
+        """``node``'s box, to attach a comment to."""
+        got = self._boxes.get(id(node))
+        if got is None:
+            got = self._boxes[id(node)] = _Box()
+        return got
 
     def _blank(self, c: A.Comment, prev: int) -> bool:
         """Whether an empty line separates comment ``c`` from what comes before it."""
         if prev < 0:
             k = bisect.bisect_left(self.comment_lines, c.span.line)
             return k > 0 and c.span.line - self.comment_lines[k - 1] > 1
-        return c.span.line - self._last_line_before(self.toks[prev].end_line, c.span.line) > 1
+        return c.span.line - self._last_line_before(self.toks[prev][_END_LINE], c.span.line) > 1
 
     def force_parent(self, node):
         self.forced.add(self.container_of[id(node)])
@@ -267,7 +287,7 @@ class CommentPlacement:
     def blank_before(self, node, start_line: int) -> bool:
         """Whether an empty line separates ``node`` from the comment or code before it."""
         prev = self.start_of[id(node)] - 1
-        last = self._last_line_before(self.toks[prev].end_line if prev >= 0 else 0, start_line)
+        last = self._last_line_before(self.toks[prev][_END_LINE] if prev >= 0 else 0, start_line)
         return last > 0 and start_line - last > 1
 
     def _last_line_before(self, last: int, line: int) -> int:
@@ -277,13 +297,16 @@ class CommentPlacement:
             return self.comment_lines[k - 1]
         return last
 
-    def _start_idx(self, node) -> int:
-        return self.start_of[id(node)]
+    def start_line(self, node) -> int:
+        """The line anchor ``node``'s first token is on."""
+        return self.toks[self.start_of[id(node)]][_LINE]
 
     # ------------------------------------------------------------------ comment lines
     def leading(self, out: list, node, ind: str, first: bool, top: bool = False):
         """The comments above ``node``, then the blank line before it (if any)."""
-        box = self.box[id(node)]
+        box = self.box(node)
+        if first and not box.leading:
+            return      # (what the rest does then, without the lists: most anchors have no comments)
         genuine = [(c, b) for c, b in box.leading if b is not None]
         hoisted = [c for c, b in box.leading if b is None]
         for j, (c, blank) in enumerate(genuine):
@@ -292,8 +315,7 @@ class CommentPlacement:
             out.append(ind + c.text)
             first = False
         if not top or genuine:
-            tok = self.toks[self._start_idx(node)]
-            if not first and self.blank_before(node, tok.line) and not (top and not genuine):
+            if not first and self.blank_before(node, self.start_line(node)) and not (top and not genuine):
                 out.append("")
         for c in hoisted:
             out.append(ind + c.text)

@@ -207,12 +207,14 @@ class ExprLayout(CommentPlacement):
         inner = _deeper(ind)
         w.write("(" + self.header_text(key))
         for a in args:
-            w.lines(self.leading, a, inner, first=True)
-            prefix = f"{a.keyword}: " if a.keyword else ""
-            w.newline(inner + prefix)
+            box = self.box(a)
+            if box.leading:     # (most have no comments: no lines to ask for)
+                w.lines(self.leading, a, inner, first=True)
+            w.newline(inner + f"{a.keyword}: " if a.keyword else inner)
             self.write_expr(a.value, inner, w)
-            w.write("," + self.trail(self.box[id(a)]))
-        w.lines(self.footer_lines, key, inner, False)
+            w.write("," + self.trail(box))
+        if key in self.footer:
+            w.lines(self.footer_lines, key, inner, False)
         w.newline(ind + ")")
 
     def hug(self, key, args, ind: str, w: "_Writer") -> bool:
@@ -222,7 +224,7 @@ class ExprLayout(CommentPlacement):
             return False
         last = args[-1]
         if key in self.forced or not isinstance(last.value, A.ListExpr) \
-                or self.box[id(last)].leading or self.box[id(last)].trailing:
+                or self.box(last).leading or self.box(last).trailing:
             return False
         lens = [self.arg_flat_len(a) for a in args[:-1]]
         if any(n is None for n in lens):
@@ -239,18 +241,21 @@ class ExprLayout(CommentPlacement):
         key = ("list", id(e))
         inner = _deeper(ind)
         w.write("[" + self.header_text(key))
-        has_comments = any(self.box[id(x)].leading or self.box[id(x)].trailing for x in e.items)
+        has_comments = any(self.box(x).leading or self.box(x).trailing for x in e.items)
         flat = [self.flat_len(x) is not None for x in e.items]
         if len(e.items) == MATRIX_ITEMS and not has_comments and all(flat):
             for r in range(4):
                 w.newline(inner + ", ".join(self.flat(x) for x in e.items[4 * r:4 * r + 4]) + ",")
         else:
             for x in e.items:
-                w.lines(self.leading, x, inner, first=True)
+                box = self.box(x)
+                if box.leading:
+                    w.lines(self.leading, x, inner, first=True)
                 w.newline(inner)
                 self.write_expr(x, inner, w)
-                w.write("," + self.trail(self.box[id(x)]))
-        w.lines(self.footer_lines, key, inner, False)
+                w.write("," + self.trail(box))
+        if key in self.footer:
+            w.lines(self.footer_lines, key, inner, False)
         w.newline(ind + "]")
 
     def write_block(self, e: A.Call, ind: str, w: "_Writer"):
@@ -266,7 +271,7 @@ class ExprLayout(CommentPlacement):
             self.write_expr(p.pos, inner, w)
             w.write(": ")
             self.write_expr(p.color, inner, w)
-            w.write(self.trail(self.box[id(p)]))
+            w.write(self.trail(self.box(p)))
         w.lines(self.footer_lines, key, inner, bool(e.block))
         w.newline(ind + "}")
 
