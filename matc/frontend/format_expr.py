@@ -163,17 +163,26 @@ class ExprLayout(CommentPlacement):
         return w.text()
 
     def write_expr(self, e, ind: str, w: "_Writer"):
-        n = self.flat_len(e)
+        n = self.flat_cache.get(id(e), _UNKNOWN)
+        if n is _UNKNOWN:
+            n = self.flat_len(e)
+        t = type(e)     # exact types: syntax nodes have no subclasses
         if n is not None and w.col + n <= WIDTH:
             w.write(self.flat(e))
-        elif isinstance(e, A.Paren):
+        elif t is A.Call:
+            w.write(e.func)
+            self.write_args(("args", id(e)), e.args, ind, w)
+            if e.block is not None:
+                w.write(" ")
+                self.write_block(e, ind, w)
+        elif t is A.Paren:
             w.write("(")
             self.write_expr(e.inner, ind, w)
             w.write(")")
-        elif isinstance(e, A.Neg):
+        elif t is A.Neg:
             w.write("-")
             self.write_expr(e.operand, ind, w)
-        elif isinstance(e, A.BinOp):
+        elif t is A.BinOp:
             spine, x = [], e
             while isinstance(x, A.BinOp):
                 spine.append(x)
@@ -182,23 +191,15 @@ class ExprLayout(CommentPlacement):
             for b in reversed(spine):
                 w.write(f" {b.op} ")
                 self.write_expr(b.right, ind, w)
-        elif isinstance(e, A.ListExpr):
+        elif t is A.ListExpr:
             self.write_list(e, ind, w)
-        elif isinstance(e, A.Call):
-            w.write(e.func)
-            self.write_args(("args", id(e)), e.args, ind, w)
-            if e.block is not None:
-                w.write(" ")
-                self.write_block(e, ind, w)
         else:
             w.write(self.flat(e))   # atoms always have a flat form
 
     def write_args(self, key, args, ind: str, w: "_Writer"):
-        if key not in self.forced:
-            lens = [self.arg_flat_len(a) for a in args]
-            if all(n is not None for n in lens) and w.col + 2 + sum(lens) + 2 * max(len(args) - 1, 0) <= WIDTH:
-                w.write("(" + ", ".join(self.arg_flat(a) for a in args) + ")")
-                return
+        if key not in self.forced and self._fits_flat(args, w.col):
+            w.write("(" + ", ".join(self.arg_flat(a) for a in args) + ")")
+            return
         if not args and key not in self.header and not self.footer.get(key):
             w.write("()")
             return
@@ -216,6 +217,18 @@ class ExprLayout(CommentPlacement):
         if key in self.footer:
             w.lines(self.footer_lines, key, inner, False)
         w.newline(ind + ")")
+
+    def _fits_flat(self, args, col: int) -> bool:
+        """Whether ``(args)`` fits on one line from column ``col``."""
+        room = WIDTH - col - 2 - 2 * max(len(args) - 1, 0)
+        for a in args:
+            n = self.arg_flat_len(a)
+            if n is None:
+                return False
+            room -= n
+            if room < 0:
+                return False    # (the rest need not be measured)
+        return True
 
     def hug(self, key, args, ind: str, w: "_Writer") -> bool:
         """``f(a, [`` rows ``])``: a call whose last argument is a list, with
