@@ -120,6 +120,59 @@ def test_same_code_only_where_the_parse_cannot_differ():
     assert not P.same_code(text, text.replace("{ -2", "{ @ -2"))
 
 
+_COMMA_TEXT = ("fn f(a, b) = g(a, k: [1, 2]) * (b)\nmaterial m {\n  r = ramp(x) { -2: inf (-1): 0.25 }\n"
+               "  e = h() + [] + (1)\n  output color(front: f(1, 2))\n}\n")
+
+
+@pytest.mark.parametrize("old, new", [("f(a, b)", "f(a, b,)"), ("k: [1, 2]", "k: [1, 2,]"), ("2])", "2],)"),
+                                      ("f(1, 2))", "f(1, 2,),)")])
+def test_same_code_takes_trailing_commas_of_arguments_parameters_and_lists(old, new):
+    other = _COMMA_TEXT.replace(old, new)
+    assert P.same_code(_COMMA_TEXT, other, commas=True) and P.same_code(other, _COMMA_TEXT, commas=True)
+    assert not P.same_code(_COMMA_TEXT, other)
+    assert P.parse(other)[1] == []
+
+
+@pytest.mark.parametrize("old, new", [
+    ("(b)", "(b,)"), ("(1)", "(1,)"),                           # a grouping parenthesis
+    ("inf (-1)", "inf (-1,)"),                                  # a ramp point's, after a name and a space
+    ("h()", "h(,)"), ("[]", "[,]"),                             # nothing before the comma
+    ("f(a, b)", "f(a, b,,)"), ("f(1, 2)", "f(1, 2, ,)"),        # two, or after one already there
+    ("0.25 }", "0.25, }"), ("f(1, 2)", "f(1 2)"), ("f(1, 2)", "f(1, 2, 3)"), ("h()", "h(1)")])
+def test_same_code_refuses_any_other_comma(old, new):
+    other = _COMMA_TEXT.replace(old, new)
+    assert other != _COMMA_TEXT
+    assert not P.same_code(_COMMA_TEXT, other, commas=True) and not P.same_code(other, _COMMA_TEXT, commas=True)
+
+
+def test_a_comma_same_code_takes_parses_to_the_same_tree():
+    """A comma dropped before a random closing bracket (or two) of random
+    texts: wherever same_code(commas=True) says yes (either way round), the
+    parse is clean and the same tree; and it says yes and no often (a check
+    that refused all would pass)."""
+    from matc.frontend.format import _shape
+    rng = random.Random(7)
+    said_yes = said_no = 0
+    for _ in range(400):
+        text = program(rng)
+        module, diags = P.parse(text)
+        closers = [i for i, ch in enumerate(text) if ch in ")]}"]
+        if diags or not closers:
+            continue
+        cut = sorted(set(rng.choice(closers) for _ in range(rng.choice([1, 1, 2]))))
+        other = "".join(text[a:b] + ("," if b < len(text) else "")
+                        for a, b in zip([0] + cut, cut + [len(text)]))
+        yes = P.same_code(text, other, commas=True)
+        assert P.same_code(other, text, commas=True) == yes
+        if not yes:
+            said_no += 1
+            continue
+        said_yes += 1
+        module2, diags2 = P.parse(other)
+        assert diags2 == [] and _shape(module.items, []) == _shape(module2.items, []), other
+    assert said_yes > 20 and said_no > 20
+
+
 @pytest.mark.parametrize("text", TEXTS[:6] + ["material m {\n      a   =  1 # c\n  output color(front: a)\n}"])
 def test_the_layout_checked_by_tokens_is_the_layout_checked_by_its_tree(text):
     assert format_source(text) == format_parsed(text)[0]

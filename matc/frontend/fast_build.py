@@ -326,18 +326,65 @@ def _tokens(c: _Compiled, nesting, text: str, file: str, first_line: int, commen
     yield ("$END",)
 
 
-def same_code(p, text: str, other: str) -> bool:
+def same_code(p, text: str, other: str, commas: bool = False) -> bool:
     """Whether ``other`` holds the tokens ``text`` does, as the parser reads
     them (types, the nesting watch's retyping included, and texts, in
     order) and the same comments (trailing blanks aside); read in step, so
-    the first difference ends it.  Raises Unclean where parse_clean would."""
+    the first difference ends it; ``commas``: trailing commas aside
+    (_same_but_trailing_commas).  Raises Unclean where parse_clean would."""
     c = _compiled_of(p)
     ca: list = []
     cb: list = []
-    for x, y in zip_longest(_tokens(c, p.nesting, text, "", 1, ca), _tokens(c, p.nesting, other, "", 1, cb)):
-        if x is None or y is None or x[:2] != y[:2]:
+    xs, ys = _tokens(c, p.nesting, text, "", 1, ca), _tokens(c, p.nesting, other, "", 1, cb)
+    if commas:
+        if not _same_but_trailing_commas(xs, ys):
             return False
+    else:
+        for x, y in zip_longest(xs, ys):
+            if x is None or y is None or x[:2] != y[:2]:
+                return False
     return sorted(x.text.rstrip() for x in ca) == sorted(x.text for x in cb)
+
+
+_OPENERS = frozenset({"LPAR", "PAREN_AFTER_SPACE", "LSQB", "LBRACE"})
+_ITEM_CLOSERS = ("RPAR", "RSQB")
+
+
+def _same_but_trailing_commas(xs, ys) -> bool:
+    """Whether token streams ``xs`` and ``ys`` are the same but for trailing
+    commas: a COMMA in one, not in the other, right before the closing
+    bracket of an argument list, a function's parameters or a list, after an
+    item (not after the opening bracket, nor after another comma).  The
+    grammar reads such a comma or none to the same tree (``_args``'s,
+    fn_decl's and the list's ``[","]``), and only in those brackets: a ``(``
+    right after a NAME (a call's, an output's, fn's parameters: the parser
+    reads NAME ``(`` as a call also in a ramp block, where a point's
+    parenthesis after a space is PAREN_AFTER_SPACE) and a ``[``; never a
+    grouping parenthesis (``(a,)`` does not parse) nor an empty list."""
+    takes = []              # for each bracket open: whether it takes a trailing comma
+    last = None             # the type of the last token both have
+    skipped = False         # a comma was just left out (the closer must follow)
+    x, y = next(xs, None), next(ys, None)
+    while x is not None and y is not None:
+        if x[:2] == y[:2]:
+            t = x[0]
+            if t in _OPENERS:
+                takes.append(t == "LSQB" or (t == "LPAR" and last == "NAME"))
+            elif t in _CLOSE and takes:
+                takes.pop()
+            last, skipped = t, False
+            x, y = next(xs, None), next(ys, None)
+            continue
+        if skipped or not takes or not takes[-1] or last == "COMMA" or last in _OPENERS:
+            return False
+        if x[0] == "COMMA" and y[0] in _ITEM_CLOSERS:
+            x = next(xs, None)
+        elif y[0] == "COMMA" and x[0] in _ITEM_CLOSERS:
+            y = next(ys, None)
+        else:
+            return False
+        skipped = True
+    return x is None and y is None
 
 
 def lex_clean(p, text: str, line: int = 1) -> list:

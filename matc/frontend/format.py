@@ -184,9 +184,10 @@ def _format(text: str, path: str, chunks=None, parsed=None, tree: bool = True, l
         # what was given is its own layout (most of an edited document is): the
         # layout parses to the same tree and comments, being the same text
         return result, module
-    if not tree and same_code(text, result):
+    if not tree and same_code(text, result, commas=True):
         # the layout holds the same tokens as the text (only white space
-        # moved): it parses to the same tree, and lexing it is cheaper than
+        # moved, and trailing commas that the grammar reads to the same
+        # tree): it parses to the same tree, and lexing it is cheaper than
         # parsing it and comparing the trees
         return result, None
     module2, diags2 = parse_of(result, chunks and chunks[1])

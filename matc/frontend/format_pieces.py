@@ -159,4 +159,4 @@ def _laid_out(piece: str, path: str, module: A.Module, line: int) -> str:
     # Without its leading empty lines (the layout drops them: the separator
     # stands for them) a piece already laid out is its own layout, which
     # _format does not parse again to check.
-    return _format(piece.lstrip("\n"), path, parsed=module, line=line)[0]
+    return _format(piece.lstrip("\n"), path, parsed=module, tree=False, line=line)[0]

@@ -415,19 +415,21 @@ def lex_layout(text: str, line: int = 1) -> list:
                     for t in p.lark.lex(text, dont_ignore=True)]
 
 
-def same_code(text: str, other: str) -> bool:
+def same_code(text: str, other: str, commas: bool = False) -> bool:
     """Whether ``other`` holds the tokens ``text`` does, as the parser reads
     them (their types, the nesting watch's retyping included, and their
     texts, in order), and the same comments (trailing blanks aside), ``text``
     parsing cleanly: then ``other`` parses cleanly to the same tree as
     ``text``, positions aside (the parse is a function of that sequence).
-    False where that cannot be told this way."""
+    False where that cannot be told this way.  ``commas``: also where they
+    differ only by trailing commas of argument lists, parameters and lists
+    (which the grammar reads to the same tree: fast_build._same_but_trailing_commas)."""
     from matc.frontend.fast_build import same_code as same
-    if text.count(",") != other.count(","):
+    if not commas and text.count(",") != other.count(","):
         return False        # told at once: a layout that adds or drops trailing commas
     with _in_use() as p:
         try:
-            return same(p, text, other)
+            return same(p, text, other, commas)
         except Unclean:
             return False
 
