@@ -387,7 +387,7 @@ def test_deep_nesting_is_handled_or_refused_with_a_diagnostic(case, command, tmp
     size = (tmp_path / path).stat().st_size
     argv = [path if a == "P" else a for a in DEEP_COMMANDS[command]]
     before = rs.snapshot(tmp_path)
-    # 80,000 levels take fmt 14 s on a quiet 2-core machine: the guard is for runs that never end
+    # 80,000 levels take fmt --check ~6 CPU s on a 2-core machine: the guard is for runs that never end
     run = rs.run_guarded(cwd=tmp_path, argv=argv, timeout=120)
     rs.assert_kept(run, input_bytes=size, names=(path,))
     assert not rs.touched(before, rs.snapshot(tmp_path), ("o.png",))

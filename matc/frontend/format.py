@@ -24,7 +24,9 @@ above the enclosing binding, argument or point.  All of this is idempotent.
 
 ``format_source`` checks its own work: the result must parse to the same tree
 (ignoring positions) with the same comments, or it raises MatcError instead
-of returning anything.
+of returning anything.  (Where the result holds the text's tokens but for
+white space and trailing commas the grammar reads to the same tree, that is
+told from the tokens, without parsing the result: parser.same_code.)
 """
 from __future__ import annotations
 
