@@ -42,6 +42,7 @@ class _Box:
         self.trailing: Optional[A.Comment] = None
 
 
+_ATOMS = frozenset({A.Name, A.Number, A.HexColor, A.String})
 _NO_BOX = _Box(())     # the box of every anchor without comments (a tuple: never added to)
 
 
@@ -150,10 +151,12 @@ class CommentPlacement:
                 end += 1
         a = tuple.__new__(_Anchor, (node, start, end, depth))
         self.anchors.append(a)
-        for at, i in ((self.starts, start), (self.ends, end)):
-            got = at.get(i)
-            if got is None or depth < got.depth:
-                at[i] = a
+        got = self.starts.get(start)
+        if got is None or depth < got.depth:
+            self.starts[start] = a
+        got = self.ends.get(end)
+        if got is None or depth < got.depth:
+            self.ends[end] = a
         i = id(node)
         self.start_of[i] = start
         self.container_of[i] = container
@@ -185,9 +188,12 @@ class CommentPlacement:
     def args(self, key, open_i, args, depth):
         close_i = self.matching(open_i)
         self.container(key, open_i, close_i)
+        start_at, end_at = self.start_at, self.end_at
         for a in args:
-            self.anchor(a, self.idx_start(a.span), self.idx_end(a.span), depth, key)
-            self.expr(a.value, depth + 1)
+            sp = a.span
+            self.anchor(a, start_at[sp.line, sp.col], end_at[sp.end_line, sp.end_col], depth, key)
+            if type(a.value) not in _ATOMS:     # (nothing in an atom to anchor)
+                self.expr(a.value, depth + 1)
 
     def expr(self, e, depth):
         # Iterative over operator chains, which can be thousands deep.
