@@ -9,6 +9,7 @@ import random
 from pathlib import Path
 
 import pytest
+from lark.exceptions import UnexpectedInput
 
 import matc.frontend.parser as P
 from matc.frontend.fast_parse import Unclean
@@ -109,6 +110,25 @@ def test_the_formatter_s_tokens_are_lark_s():
     for text in TEXTS + ["material m {\r\n\ta = 1\r\n}  # end", "materialx = fnord"]:
         want = [(t.type, str(t), t.line, t.column, t.end_line, t.end_column) for t in lark.lex(text, dont_ignore=True)]
         assert P.lex_layout(text) == want
+
+
+def test_the_formatter_s_code_tokens_are_its_tokens_but_white_space():
+    rng = random.Random(5)
+    texts = TEXTS + ["material m {\r\n\ta = 1\r\n}  # end\n\n  ", "materialx = fnord", "  \n# c\n\n",
+                     "a\f=\t1 \n\n  # x  \n"] + [program(rng) for _ in range(40)]
+    for text in texts:
+        for line in (1, 7):
+            try:
+                want = [t for t in P.lex_layout(text, line) if t[0] != "WS"]
+            except UnexpectedInput:     # a slip no terminal takes: refused the same way
+                with pytest.raises(UnexpectedInput):
+                    P.lex_layout(text, line, code=True)
+                continue
+            assert P.lex_layout(text, line, code=True) == want, text
+    with P._in_use() as p:              # the fast lexer's, not Lark's (which lex_layout falls back to)
+        from matc.frontend.fast_build import lex_code
+        for text in TEXTS:
+            assert lex_code(p, text) == [t for t in P.lex_layout(text) if t[0] != "WS"]
 
 
 def test_same_code_only_where_the_parse_cannot_differ():

@@ -414,6 +414,44 @@ def lex_clean(p, text: str, line: int = 1) -> list:
     return out
 
 
+def lex_code(p, text: str, line: int = 1) -> list:
+    """lex_clean's tokens but its white space (the formatter's: a fifth of
+    a file's tokens are white space), with the white space before a token
+    taken in the token's match (_skipping) where that lexes as Lark does.
+    Raises Unclean at a character no terminal takes."""
+    c = _compiled_of(p)
+    match, kinds, keywords, newline_types = c.match_code, c.kinds, c.keywords, c.newline_types
+    line_start, pos, n, out = 0, 0, len(text), []
+    while pos < n:
+        m = match(text, pos)
+        if m is None:
+            raise Unclean()
+        type_, end = m.lastgroup, m.end()
+        value = m.group(type_) if type_ is not None else ""
+        if end - len(value) != pos:     # white space skipped in the same match: its lines counted
+            k = text.rfind("\n", pos, end - len(value))
+            if k >= 0:
+                line += text.count("\n", pos, k + 1)
+                line_start = k + 1
+            pos = end - len(value)
+        if type_ is None:
+            if end < n:
+                raise Unclean()
+            break
+        line0, col0 = line, pos - line_start + 1
+        if type_ in newline_types:
+            k = value.rfind("\n")
+            if k >= 0:
+                line += value.count("\n")
+                line_start = pos + k + 1
+        if kinds[type_] is not _SKIP:
+            if keywords and type_ == "NAME":
+                type_ = keywords.get(value, type_)
+            out.append((type_, value, line0, col0, line, end - line_start + 1))
+        pos = end
+    return out
+
+
 class _Watch:
     """matc.frontend.parser._Nesting.watch on (type, start, end) instead of a
     Token, step for step: the same open brackets, minus run and previous

@@ -83,10 +83,8 @@ class CommentPlacement:
         from matc.frontend.parser import lex_layout
         pending: list[A.Comment] = []
         toks, start_at, end_at = self.toks, self.start_at, self.end_at
-        for tok in lex_layout(self.text, self.base):
+        for tok in lex_layout(self.text, self.base, code=True):
             type_, value, line, col, end_line, end_col = tok
-            if type_ == "WS":
-                continue
             if type_ == "COMMENT":
                 pending.append(A.Comment(value.rstrip(), new_span("", line, col, end_line, end_col)))
                 continue

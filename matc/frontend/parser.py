@@ -400,19 +400,20 @@ def lex(text: str, *, partial: bool = False) -> list:
             return toks
 
 
-def lex_layout(text: str, line: int = 1) -> list:
+def lex_layout(text: str, line: int = 1, code: bool = False) -> list:
     """Every token of ``text`` as lex() gives them, as (type, text, line,
     column, end line, end column) tuples: the formatter's, without a lark
-    Token each; lines counted from ``line`` (where the text starts in its file).
+    Token each; lines counted from ``line`` (where the text starts in its file);
+    ``code``: all but the white space (comments kept).
     Raises lark's UnexpectedInput as lex() does."""
-    from matc.frontend.fast_build import lex_clean
+    from matc.frontend.fast_build import lex_clean, lex_code
     with _in_use() as p:
         try:
-            return lex_clean(p, text, line)
+            return (lex_code if code else lex_clean)(p, text, line)
         except Unclean:
             d = line - 1
             return [(t.type, str(t), t.line + d, t.column, t.end_line + d, t.end_column)
-                    for t in p.lark.lex(text, dont_ignore=True)]
+                    for t in p.lark.lex(text, dont_ignore=True) if not (code and t.type == "WS")]
 
 
 def same_code(text: str, other: str, commas: bool = False) -> bool:
