@@ -326,18 +326,65 @@ def _tokens(c: _Compiled, nesting, text: str, file: str, first_line: int, commen
     yield ("$END",)
 
 
-def same_code(p, text: str, other: str) -> bool:
+def same_code(p, text: str, other: str, commas: bool = False) -> bool:
     """Whether ``other`` holds the tokens ``text`` does, as the parser reads
     them (types, the nesting watch's retyping included, and texts, in
     order) and the same comments (trailing blanks aside); read in step, so
-    the first difference ends it.  Raises Unclean where parse_clean would."""
+    the first difference ends it; ``commas``: trailing commas aside
+    (_same_but_trailing_commas).  Raises Unclean where parse_clean would."""
     c = _compiled_of(p)
     ca: list = []
     cb: list = []
-    for x, y in zip_longest(_tokens(c, p.nesting, text, "", 1, ca), _tokens(c, p.nesting, other, "", 1, cb)):
-        if x is None or y is None or x[:2] != y[:2]:
+    xs, ys = _tokens(c, p.nesting, text, "", 1, ca), _tokens(c, p.nesting, other, "", 1, cb)
+    if commas:
+        if not _same_but_trailing_commas(xs, ys):
             return False
+    else:
+        for x, y in zip_longest(xs, ys):
+            if x is None or y is None or x[:2] != y[:2]:
+                return False
     return sorted(x.text.rstrip() for x in ca) == sorted(x.text for x in cb)
+
+
+_OPENERS = frozenset({"LPAR", "PAREN_AFTER_SPACE", "LSQB", "LBRACE"})
+_ITEM_CLOSERS = ("RPAR", "RSQB")
+
+
+def _same_but_trailing_commas(xs, ys) -> bool:
+    """Whether token streams ``xs`` and ``ys`` are the same but for trailing
+    commas: a COMMA in one, not in the other, right before the closing
+    bracket of an argument list, a function's parameters or a list, after an
+    item (not after the opening bracket, nor after another comma).  The
+    grammar reads such a comma or none to the same tree (``_args``'s,
+    fn_decl's and the list's ``[","]``), and only in those brackets: a ``(``
+    right after a NAME (a call's, an output's, fn's parameters: the parser
+    reads NAME ``(`` as a call also in a ramp block, where a point's
+    parenthesis after a space is PAREN_AFTER_SPACE) and a ``[``; never a
+    grouping parenthesis (``(a,)`` does not parse) nor an empty list."""
+    takes = []              # for each bracket open: whether it takes a trailing comma
+    last = None             # the type of the last token both have
+    skipped = False         # a comma was just left out (the closer must follow)
+    x, y = next(xs, None), next(ys, None)
+    while x is not None and y is not None:
+        if x[:2] == y[:2]:
+            t = x[0]
+            if t in _OPENERS:
+                takes.append(t == "LSQB" or (t == "LPAR" and last == "NAME"))
+            elif t in _CLOSE and takes:
+                takes.pop()
+            last, skipped = t, False
+            x, y = next(xs, None), next(ys, None)
+            continue
+        if skipped or not takes or not takes[-1] or last == "COMMA" or last in _OPENERS:
+            return False
+        if x[0] == "COMMA" and y[0] in _ITEM_CLOSERS:
+            x = next(xs, None)
+        elif y[0] == "COMMA" and x[0] in _ITEM_CLOSERS:
+            y = next(ys, None)
+        else:
+            return False
+        skipped = True
+    return x is None and y is None
 
 
 def lex_clean(p, text: str, line: int = 1) -> list:
@@ -363,6 +410,44 @@ def lex_clean(p, text: str, line: int = 1) -> list:
         if keywords and type_ == "NAME":
             type_ = keywords.get(value, type_)
         out.append((type_, value, line0, col0, line, end - line_start + 1))
+        pos = end
+    return out
+
+
+def lex_code(p, text: str, line: int = 1) -> list:
+    """lex_clean's tokens but its white space (the formatter's: a fifth of
+    a file's tokens are white space), with the white space before a token
+    taken in the token's match (_skipping) where that lexes as Lark does.
+    Raises Unclean at a character no terminal takes."""
+    c = _compiled_of(p)
+    match, kinds, keywords, newline_types = c.match_code, c.kinds, c.keywords, c.newline_types
+    line_start, pos, n, out = 0, 0, len(text), []
+    while pos < n:
+        m = match(text, pos)
+        if m is None:
+            raise Unclean()
+        type_, end = m.lastgroup, m.end()
+        value = m.group(type_) if type_ is not None else ""
+        if end - len(value) != pos:     # white space skipped in the same match: its lines counted
+            k = text.rfind("\n", pos, end - len(value))
+            if k >= 0:
+                line += text.count("\n", pos, k + 1)
+                line_start = k + 1
+            pos = end - len(value)
+        if type_ is None:
+            if end < n:
+                raise Unclean()
+            break
+        line0, col0 = line, pos - line_start + 1
+        if type_ in newline_types:
+            k = value.rfind("\n")
+            if k >= 0:
+                line += value.count("\n")
+                line_start = pos + k + 1
+        if kinds[type_] is not _SKIP:
+            if keywords and type_ == "NAME":
+                type_ = keywords.get(value, type_)
+            out.append((type_, value, line0, col0, line, end - line_start + 1))
         pos = end
     return out
 

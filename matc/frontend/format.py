@@ -24,7 +24,9 @@ above the enclosing binding, argument or point.  All of this is idempotent.
 
 ``format_source`` checks its own work: the result must parse to the same tree
 (ignoring positions) with the same comments, or it raises MatcError instead
-of returning anything.
+of returning anything.  (Where the result holds the text's tokens but for
+white space and trailing commas the grammar reads to the same tree, that is
+told from the tokens, without parsing the result: parser.same_code.)
 """
 from __future__ import annotations
 
@@ -42,7 +44,7 @@ class _Layout(ExprLayout):
         out: list[str] = []
         items = self.module.items
         for k, item in enumerate(items):
-            box = self.box[id(item)]
+            box = self.box(item)
             if k > 0:
                 both_imports = isinstance(item, A.ImportDecl) and isinstance(items[k - 1], A.ImportDecl)
                 if not both_imports or self._item_blank(item):
@@ -57,12 +59,11 @@ class _Layout(ExprLayout):
         return "\n".join(out).rstrip("\n") + "\n" if out else ""
 
     def _item_blank(self, item) -> bool:
-        box = self.box[id(item)]
+        box = self.box(item)
         genuine = [b for _, b in box.leading if b is not None]
         if genuine:
             return genuine[0]
-        tok = self.toks[self._start_idx(item)]
-        return self.blank_before(item, tok.line)
+        return self.blank_before(item, self.start_line(item))
 
     def item(self, item) -> str:
         if isinstance(item, A.ImportDecl):
@@ -87,7 +88,7 @@ class _Layout(ExprLayout):
                 prefix = f"output {mem.label}"
                 text = INDENT + prefix + self.args_text(("args", id(mem)), mem.args, INDENT,
                                                          len(INDENT) + len(prefix))
-            out.append(text + self.trail(self.box[id(mem)]))
+            out.append(text + self.trail(self.box(mem)))
         self.footer_lines(out, key, INDENT, bool(m.members))
         out.append("}")
         return "\n".join(out)
@@ -185,9 +186,10 @@ def _format(text: str, path: str, chunks=None, parsed=None, tree: bool = True, l
         # what was given is its own layout (most of an edited document is): the
         # layout parses to the same tree and comments, being the same text
         return result, module
-    if not tree and same_code(text, result):
+    if not tree and same_code(text, result, commas=True):
         # the layout holds the same tokens as the text (only white space
-        # moved): it parses to the same tree, and lexing it is cheaper than
+        # moved, and trailing commas that the grammar reads to the same
+        # tree): it parses to the same tree, and lexing it is cheaper than
         # parsing it and comparing the trees
         return result, None
     module2, diags2 = parse_of(result, chunks and chunks[1])

@@ -163,17 +163,26 @@ class ExprLayout(CommentPlacement):
         return w.text()
 
     def write_expr(self, e, ind: str, w: "_Writer"):
-        n = self.flat_len(e)
+        n = self.flat_cache.get(id(e), _UNKNOWN)
+        if n is _UNKNOWN:
+            n = self.flat_len(e)
+        t = type(e)     # exact types: syntax nodes have no subclasses
         if n is not None and w.col + n <= WIDTH:
             w.write(self.flat(e))
-        elif isinstance(e, A.Paren):
+        elif t is A.Call:
+            w.write(e.func)
+            self.write_args(("args", id(e)), e.args, ind, w)
+            if e.block is not None:
+                w.write(" ")
+                self.write_block(e, ind, w)
+        elif t is A.Paren:
             w.write("(")
             self.write_expr(e.inner, ind, w)
             w.write(")")
-        elif isinstance(e, A.Neg):
+        elif t is A.Neg:
             w.write("-")
             self.write_expr(e.operand, ind, w)
-        elif isinstance(e, A.BinOp):
+        elif t is A.BinOp:
             spine, x = [], e
             while isinstance(x, A.BinOp):
                 spine.append(x)
@@ -182,23 +191,15 @@ class ExprLayout(CommentPlacement):
             for b in reversed(spine):
                 w.write(f" {b.op} ")
                 self.write_expr(b.right, ind, w)
-        elif isinstance(e, A.ListExpr):
+        elif t is A.ListExpr:
             self.write_list(e, ind, w)
-        elif isinstance(e, A.Call):
-            w.write(e.func)
-            self.write_args(("args", id(e)), e.args, ind, w)
-            if e.block is not None:
-                w.write(" ")
-                self.write_block(e, ind, w)
         else:
             w.write(self.flat(e))   # atoms always have a flat form
 
     def write_args(self, key, args, ind: str, w: "_Writer"):
-        if key not in self.forced:
-            lens = [self.arg_flat_len(a) for a in args]
-            if all(n is not None for n in lens) and w.col + 2 + sum(lens) + 2 * max(len(args) - 1, 0) <= WIDTH:
-                w.write("(" + ", ".join(self.arg_flat(a) for a in args) + ")")
-                return
+        if key not in self.forced and self._fits_flat(args, w.col):
+            w.write("(" + ", ".join(self.arg_flat(a) for a in args) + ")")
+            return
         if not args and key not in self.header and not self.footer.get(key):
             w.write("()")
             return
@@ -207,13 +208,27 @@ class ExprLayout(CommentPlacement):
         inner = _deeper(ind)
         w.write("(" + self.header_text(key))
         for a in args:
-            w.lines(self.leading, a, inner, first=True)
-            prefix = f"{a.keyword}: " if a.keyword else ""
-            w.newline(inner + prefix)
+            box = self.box(a)
+            if box.leading:     # (most have no comments: no lines to ask for)
+                w.lines(self.leading, a, inner, first=True)
+            w.newline(inner + f"{a.keyword}: " if a.keyword else inner)
             self.write_expr(a.value, inner, w)
-            w.write("," + self.trail(self.box[id(a)]))
-        w.lines(self.footer_lines, key, inner, False)
+            w.write("," + self.trail(box))
+        if key in self.footer:
+            w.lines(self.footer_lines, key, inner, False)
         w.newline(ind + ")")
+
+    def _fits_flat(self, args, col: int) -> bool:
+        """Whether ``(args)`` fits on one line from column ``col``."""
+        room = WIDTH - col - 2 - 2 * max(len(args) - 1, 0)
+        for a in args:
+            n = self.arg_flat_len(a)
+            if n is None:
+                return False
+            room -= n
+            if room < 0:
+                return False    # (the rest need not be measured)
+        return True
 
     def hug(self, key, args, ind: str, w: "_Writer") -> bool:
         """``f(a, [`` rows ``])``: a call whose last argument is a list, with
@@ -222,7 +237,7 @@ class ExprLayout(CommentPlacement):
             return False
         last = args[-1]
         if key in self.forced or not isinstance(last.value, A.ListExpr) \
-                or self.box[id(last)].leading or self.box[id(last)].trailing:
+                or self.box(last).leading or self.box(last).trailing:
             return False
         lens = [self.arg_flat_len(a) for a in args[:-1]]
         if any(n is None for n in lens):
@@ -239,18 +254,21 @@ class ExprLayout(CommentPlacement):
         key = ("list", id(e))
         inner = _deeper(ind)
         w.write("[" + self.header_text(key))
-        has_comments = any(self.box[id(x)].leading or self.box[id(x)].trailing for x in e.items)
+        has_comments = any(self.box(x).leading or self.box(x).trailing for x in e.items)
         flat = [self.flat_len(x) is not None for x in e.items]
         if len(e.items) == MATRIX_ITEMS and not has_comments and all(flat):
             for r in range(4):
                 w.newline(inner + ", ".join(self.flat(x) for x in e.items[4 * r:4 * r + 4]) + ",")
         else:
             for x in e.items:
-                w.lines(self.leading, x, inner, first=True)
+                box = self.box(x)
+                if box.leading:
+                    w.lines(self.leading, x, inner, first=True)
                 w.newline(inner)
                 self.write_expr(x, inner, w)
-                w.write("," + self.trail(self.box[id(x)]))
-        w.lines(self.footer_lines, key, inner, False)
+                w.write("," + self.trail(box))
+        if key in self.footer:
+            w.lines(self.footer_lines, key, inner, False)
         w.newline(ind + "]")
 
     def write_block(self, e: A.Call, ind: str, w: "_Writer"):
@@ -266,7 +284,7 @@ class ExprLayout(CommentPlacement):
             self.write_expr(p.pos, inner, w)
             w.write(": ")
             self.write_expr(p.color, inner, w)
-            w.write(self.trail(self.box[id(p)]))
+            w.write(self.trail(self.box(p)))
         w.lines(self.footer_lines, key, inner, bool(e.block))
         w.newline(ind + "}")
 

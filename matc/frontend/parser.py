@@ -400,34 +400,37 @@ def lex(text: str, *, partial: bool = False) -> list:
             return toks
 
 
-def lex_layout(text: str, line: int = 1) -> list:
+def lex_layout(text: str, line: int = 1, code: bool = False) -> list:
     """Every token of ``text`` as lex() gives them, as (type, text, line,
     column, end line, end column) tuples: the formatter's, without a lark
-    Token each; lines counted from ``line`` (where the text starts in its file).
+    Token each; lines counted from ``line`` (where the text starts in its file);
+    ``code``: all but the white space (comments kept).
     Raises lark's UnexpectedInput as lex() does."""
-    from matc.frontend.fast_build import lex_clean
+    from matc.frontend.fast_build import lex_clean, lex_code
     with _in_use() as p:
         try:
-            return lex_clean(p, text, line)
+            return (lex_code if code else lex_clean)(p, text, line)
         except Unclean:
             d = line - 1
             return [(t.type, str(t), t.line + d, t.column, t.end_line + d, t.end_column)
-                    for t in p.lark.lex(text, dont_ignore=True)]
+                    for t in p.lark.lex(text, dont_ignore=True) if not (code and t.type == "WS")]
 
 
-def same_code(text: str, other: str) -> bool:
+def same_code(text: str, other: str, commas: bool = False) -> bool:
     """Whether ``other`` holds the tokens ``text`` does, as the parser reads
     them (their types, the nesting watch's retyping included, and their
     texts, in order), and the same comments (trailing blanks aside), ``text``
     parsing cleanly: then ``other`` parses cleanly to the same tree as
     ``text``, positions aside (the parse is a function of that sequence).
-    False where that cannot be told this way."""
+    False where that cannot be told this way.  ``commas``: also where they
+    differ only by trailing commas of argument lists, parameters and lists
+    (which the grammar reads to the same tree: fast_build._same_but_trailing_commas)."""
     from matc.frontend.fast_build import same_code as same
-    if text.count(",") != other.count(","):
+    if not commas and text.count(",") != other.count(","):
         return False        # told at once: a layout that adds or drops trailing commas
     with _in_use() as p:
         try:
-            return same(p, text, other)
+            return same(p, text, other, commas)
         except Unclean:
             return False
 
