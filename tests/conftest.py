@@ -40,17 +40,6 @@ def pytest_collection_modifyitems(session, config, items):
     items[:] = sorted(items, key=lambda item: item.path not in slow)
 
 
-def pytest_xdist_auto_num_workers(config):
-    """``-n auto``: one worker more than the cores this process may run on.
-    About a sixth of a worker's time is spent waiting, not computing: on a
-    Verse host or a Dask scheduler, on a child process, on the timeouts some
-    tests are about.  The spare worker computes meanwhile."""
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:      # not on macOS or Windows
-        cores = os.cpu_count() or 1
-    return cores + 1
-
 # The in-process runs stand for a matc process, so the worker's cyclic
 # collector is tuned as matc tunes its own (matc.system.collector): at
 # CPython's defaults its passes walked the worker's whole heap, half the CPU
