@@ -418,7 +418,10 @@ def lex_code(p, text: str, line: int = 1) -> list:
     """lex_clean's tokens but its white space (the formatter's: a fifth of
     a file's tokens are white space), with the white space before a token
     taken in the token's match (_skipping) where that lexes as Lark does.
-    Raises Unclean at a character no terminal takes."""
+    Raises Unclean at a character no terminal takes.  Its scan is _tokens'
+    written again: _tokens reading this one's tuples through a shared
+    generator parsed the 5,000-line bench file 5 % slower (0.223-0.231 ->
+    0.233-0.248 CPU s, interleaved), and the parse is half of a lint."""
     c = _compiled_of(p)
     match, kinds, keywords, newline_types = c.match_code, c.kinds, c.keywords, c.newline_types
     line_start, pos, n, out = 0, 0, len(text), []
