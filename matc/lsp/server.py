@@ -35,6 +35,7 @@ from matc.lsp import preview, tokens
 from matc.lsp import formatting as formats
 from matc.lsp.index import DOCUMENTS, build_index
 from matc.lsp.linting import Linters
+from matc.lsp.publishing import Published
 from matc.lsp.workspace import MAX_WORKSPACE_FILES
 from matc.lsp.lint_worker import lint as lint_in_server
 from matc.lsp import preview_worker
@@ -119,6 +120,7 @@ class MatcServer(LanguageServer):
         self.states: dict[str, State] = {}
         self.focus_cache: dict[tuple, State] = {}   # by (path, text), oldest first
         self.previews = preview.Baker()
+        self.sent = Published()
 
     def state(self, uri: str) -> Optional[State]:
         """The state of the document's current text (made on the worker
@@ -181,21 +183,32 @@ class MatcServer(LanguageServer):
             self.states.pop(uri, None)
             st = await self.on_worker(self.state, uri)
             st.diagnostics, st.diagnostics_of = diags, version
-            self.text_document_publish_diagnostics(T.PublishDiagnosticsParams(
-                uri, published(diags, st), version=version))
+            self.publish(uri, st, diags, version)
         except asyncio.CancelledError:
             pass
         except Exception:       # a lint that fails must not end the server
             log_failure(self, "diagnostics")
 
+    def publish(self, uri: str, st: State, diags: list, version):
+        """publishDiagnostics of ``diags``: the message made as JSON data
+        (self.sent), not as lsprotocol objects that pygls unstructures, ~4 ms
+        of 280 findings."""
+        conv = self.protocol._converter
+        shown = self.sent.json(st.path, diags[:MAX_PUBLISHED], st.lines,
+                               lambda d: conv.unstructure(to_lsp(d, st), T.Diagnostic))
+        shown += [conv.unstructure(d, T.Diagnostic) for d in published(diags, st, more_only=True)]
+        self.protocol._send_data({"jsonrpc": "2.0", "method": T.TEXT_DOCUMENT_PUBLISH_DIAGNOSTICS,
+                                  "params": {"uri": uri, "diagnostics": shown, "version": version}})
+
     def open_uris(self):
         return self.workspace.text_documents.keys()
 
 
-def published(diags: list, st: State) -> list:
+def published(diags: list, st: State, more_only: bool = False) -> list:
     """The diagnostics sent for a document: the first MAX_PUBLISHED in matc
-    lint's order and, past them, one that says how many more there are."""
-    shown = [to_lsp(d, st) for d in diags[:MAX_PUBLISHED]]
+    lint's order and, past them, one that says how many more there are
+    (``more_only``: that one alone, where there is one)."""
+    shown = [] if more_only else [to_lsp(d, st) for d in diags[:MAX_PUBLISHED]]
     if len(diags) > MAX_PUBLISHED:
         rest = len(diags) - MAX_PUBLISHED
         first = diags[MAX_PUBLISHED]
@@ -271,6 +284,7 @@ async def did_close(ls: MatcServer, params: T.DidCloseTextDocumentParams):
     if task is not None:
         task.cancel()
     ls.states.pop(uri, None)
+    ls.sent.forget(doc_path(uri))
     ls.linters.forget(doc_path(uri))
     for cache in (DOCUMENTS, formats.PIECES, TOKENS):
         ls.worker.submit(cache.forget, doc_path(uri))     # on the thread that uses them

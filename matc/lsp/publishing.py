@@ -1,0 +1,51 @@
+"""Each open document's diagnostics in the protocol's JSON form, kept from
+one published version to the next, so that after an edit only the findings
+it changed are converted again (converting all ~280 of a 5,000-line file,
+lsprotocol objects and then cattrs' unstructuring, was ~13 ms of the ~50 ms
+an edit's diagnostics took past the debounce)."""
+from __future__ import annotations
+
+from typing import Callable, Optional
+
+
+def _key(d, path: str, lines) -> Optional[tuple]:
+    """What the diagnostic's JSON form is a function of: the diagnostic (its
+    spans' line and column numbers) and the text of the lines its spans are
+    on (columns are counted in UTF-16 units of them); None where a span is in
+    another file, whose lines may change on disk meanwhile (not kept)."""
+    spans = [n.span for n in d.notes if n.span is not None]
+    if d.span is not None:
+        spans.append(d.span)
+    texts = []
+    for s in spans:
+        if s.file != path:
+            return None
+        texts += (lines.text_of(s.line), lines.text_of(s.end_line))
+    return d, tuple(texts)
+
+
+class Published:
+    """By path: each diagnostic's JSON form as last published, by _key."""
+
+    def __init__(self):
+        self._kept: dict[str, dict] = {}
+
+    def json(self, path: str, diags, lines, convert: Callable) -> list:
+        """The JSON forms of ``diags`` (``convert`` makes one) in the text of
+        ``lines``; those of the last call for ``path`` are used again where
+        the key matches, and only this call's are kept (bounded by one
+        publication)."""
+        old, new, out = self._kept.get(path, {}), {}, []
+        for d in diags:
+            key = _key(d, path, lines)
+            got = None if key is None else (new.get(key) or old.get(key))
+            if got is None:
+                got = convert(d)
+            if key is not None:
+                new[key] = got
+            out.append(got)
+        self._kept[path] = new
+        return out
+
+    def forget(self, path: str):
+        self._kept.pop(path, None)

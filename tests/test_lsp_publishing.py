@@ -1,0 +1,47 @@
+"""matc.lsp.publishing: the JSON forms kept between versions are those a
+conversion of the new text makes, also where an edit moved a finding's line
+or changed the UTF-16 width of the text before it."""
+from __future__ import annotations
+
+import matc
+from lsprotocol import types as T
+from pygls.protocol import default_converter
+
+from matc.lsp.publishing import Published
+from matc.lsp.server import State, to_lsp
+
+PATH = "/tmp/publishing.mat"
+TEXT = ('material a {\n    # 😀\n    b = geometry("ab", "", "") * nope\n    output color(front: b)\n}\n\n'
+        "material c {\n    d = rgb(1, 0, 0)\n    x = 2\n    output color(front: d * also_nope)\n}\n")
+
+
+def _fresh(text: str) -> tuple[list, list]:
+    """The text's diagnostics, and their JSON forms converted anew."""
+    diags = matc.lint(matc.Source(text, PATH)).diagnostics
+    st, conv = State(1, text, PATH), default_converter()
+    return diags, [conv.unstructure(to_lsp(d, st), T.Diagnostic) for d in diags]
+
+
+def _kept(sent: Published, text: str) -> list:
+    diags, _ = _fresh(text)
+    st, conv = State(1, text, PATH), default_converter()
+    return sent.json(PATH, diags, st.lines, lambda d: conv.unstructure(to_lsp(d, st), T.Diagnostic))
+
+
+def test_kept_forms_follow_edits_that_move_lines_and_columns():
+    sent = Published()
+    # a line above added; the finding's column the same but the UTF-16 width before it not; a line removed
+    edits = [TEXT, "\n\n" + TEXT, TEXT.replace('"ab"', '"😀x"'), TEXT.replace("    x = 2\n", ""), TEXT]
+    for text in edits:
+        got = _kept(sent, text)
+        assert got == _fresh(text)[1], text
+    assert len(got) >= 3        # errors in both materials and a W400: something to keep
+
+
+def test_an_unchanged_finding_is_not_converted_again():
+    sent, calls = Published(), []
+    _kept(sent, TEXT)
+    diags, want = _fresh(TEXT + "\n")
+    st, conv = State(1, TEXT + "\n", PATH), default_converter()
+    got = sent.json(PATH, diags, st.lines, lambda d: calls.append(d) or conv.unstructure(to_lsp(d, st), T.Diagnostic))
+    assert got == want and calls == []
