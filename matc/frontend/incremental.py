@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import dataclasses
+import functools
 import os
 import re
 from dataclasses import dataclass
@@ -179,15 +180,23 @@ def material_keys(text: str, module, imported: list, approx_error):
 
 def _named(text: str, fns: dict) -> list:
     """The file's functions that ``text`` names, and those that they name, sorted."""
-    todo = [w for w in set(_WORD.findall(text)) if w in fns]
+    todo = [w for w in _words(text) if w in fns]
     seen = set(todo)
     while todo:
         for body, _ in fns[todo.pop()]:
-            for w in set(_WORD.findall(body)):
+            for w in _words(body):
                 if w in fns and w not in seen:
                     seen.add(w)
                     todo.append(w)
     return sorted(seen)
+
+
+@functools.lru_cache(maxsize=4096)
+def _words(text: str) -> frozenset:
+    """The words of a declaration's text, by its text: after an edit the
+    unchanged materials are not scanned again (a scan of each of a 5,000-line
+    file's 278 materials was ~3 ms of every lint of it)."""
+    return frozenset(_WORD.findall(text))
 
 
 def current() -> Optional[Session]:
