@@ -4,11 +4,10 @@ or changed the UTF-16 width of the text before it."""
 from __future__ import annotations
 
 import matc
-from lsprotocol import types as T
 from pygls.protocol import default_converter
 
 from matc.lsp.publishing import Published
-from matc.lsp.server import State, to_lsp
+from matc.lsp.server import State, lsp_json
 
 PATH = "/tmp/publishing.mat"
 TEXT = ('material a {\n    # 😀\n    b = geometry("ab", "", "") * nope\n    output color(front: b)\n}\n\n'
@@ -19,13 +18,13 @@ def _fresh(text: str) -> tuple[list, list]:
     """The text's diagnostics, and their JSON forms converted anew."""
     diags = matc.lint(matc.Source(text, PATH)).diagnostics
     st, conv = State(1, text, PATH), default_converter()
-    return diags, [conv.unstructure(to_lsp(d, st), T.Diagnostic) for d in diags]
+    return diags, [lsp_json(d, st, conv) for d in diags]
 
 
 def _kept(sent: Published, text: str) -> list:
     diags, _ = _fresh(text)
     st, conv = State(1, text, PATH), default_converter()
-    return sent.json(PATH, diags, st.lines, lambda d: conv.unstructure(to_lsp(d, st), T.Diagnostic))
+    return sent.forms(PATH, diags, st.lines, lambda d: lsp_json(d, st, conv))
 
 
 def test_kept_forms_follow_edits_that_move_lines_and_columns():
@@ -43,5 +42,5 @@ def test_an_unchanged_finding_is_not_converted_again():
     _kept(sent, TEXT)
     diags, want = _fresh(TEXT + "\n")
     st, conv = State(1, TEXT + "\n", PATH), default_converter()
-    got = sent.json(PATH, diags, st.lines, lambda d: calls.append(d) or conv.unstructure(to_lsp(d, st), T.Diagnostic))
+    got = sent.forms(PATH, diags, st.lines, lambda d: calls.append(d) or lsp_json(d, st, conv))
     assert got == want and calls == []

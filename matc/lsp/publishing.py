@@ -1,4 +1,4 @@
-"""Each open document's diagnostics in the protocol's JSON form, kept from
+"""Each open document's diagnostics in the protocol's JSON text, kept from
 one published version to the next, so that after an edit only the findings
 it changed are converted again (converting all ~280 of a 5,000-line file,
 lsprotocol objects and then cattrs' unstructuring, was ~13 ms of the ~50 ms
@@ -30,15 +30,16 @@ class Published:
     def __init__(self):
         self._kept: dict[str, dict] = {}
 
-    def json(self, path: str, diags, lines, convert: Callable) -> list:
+    def forms(self, path: str, diags, lines, convert: Callable) -> list:
         """The JSON forms of ``diags`` (``convert`` makes one) in the text of
         ``lines``; those of the last call for ``path`` are used again where
         the key matches, and only this call's are kept (bounded by one
-        publication)."""
+        publication).  Two equal findings in one call are converted twice
+        (rare): a lookup less for each of the others."""
         old, new, out = self._kept.get(path, {}), {}, []
         for d in diags:
             key = _key(d, path, lines)
-            got = None if key is None else (new.get(key) or old.get(key))
+            got = None if key is None else old.get(key)
             if got is None:
                 got = convert(d)
             if key is not None:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import asyncio
 import bisect
 import functools
+import json
 import logging
 import os
 import sys
@@ -36,6 +37,7 @@ from matc.lsp import formatting as formats
 from matc.lsp.index import DOCUMENTS, build_index
 from matc.lsp.linting import Linters
 from matc.lsp.publishing import Published
+from matc.lsp.transport import send_text
 from matc.lsp.workspace import MAX_WORKSPACE_FILES
 from matc.lsp.lint_worker import lint as lint_in_server
 from matc.lsp import preview_worker
@@ -190,15 +192,16 @@ class MatcServer(LanguageServer):
             log_failure(self, "diagnostics")
 
     def publish(self, uri: str, st: State, diags: list, version):
-        """publishDiagnostics of ``diags``: the message made as JSON data
-        (self.sent), not as lsprotocol objects that pygls unstructures, ~4 ms
-        of 280 findings."""
+        """publishDiagnostics of ``diags``, made of each one's JSON text
+        (kept in self.sent: a lint after an edit changes few) and framed
+        here: converting and unstructuring 280 findings anew was ~13 ms,
+        and dumping them at each publication ~4 ms more."""
         conv = self.protocol._converter
-        shown = self.sent.json(st.path, diags[:MAX_PUBLISHED], st.lines,
-                               lambda d: conv.unstructure(to_lsp(d, st), T.Diagnostic))
-        shown += [conv.unstructure(d, T.Diagnostic) for d in published(diags, st, more_only=True)]
-        self.protocol._send_data({"jsonrpc": "2.0", "method": T.TEXT_DOCUMENT_PUBLISH_DIAGNOSTICS,
-                                  "params": {"uri": uri, "diagnostics": shown, "version": version}})
+        shown = self.sent.forms(st.path, diags[:MAX_PUBLISHED], st.lines, lambda d: lsp_json(d, st, conv))
+        shown += [json.dumps(conv.unstructure(d, T.Diagnostic)) for d in published(diags, st, more_only=True)]
+        send_text(self.protocol, f'{{"jsonrpc": "2.0", "method": "{T.TEXT_DOCUMENT_PUBLISH_DIAGNOSTICS}", '
+                                 f'"params": {{"uri": {json.dumps(uri)}, "diagnostics": [{", ".join(shown)}], '
+                                 f'"version": {json.dumps(version)}}}}}')
 
     def open_uris(self):
         return self.workspace.text_documents.keys()
@@ -224,6 +227,11 @@ def to_lsp(d, st: State) -> T.Diagnostic:
                for n in d.notes if n.span is not None]
     return T.Diagnostic(rng, d.message, severity=_SEVERITY[d.level], code=d.code, source="matc",
                         related_information=related or None)
+
+
+def lsp_json(d, st: State, conv) -> str:
+    """The diagnostic's JSON text as publishDiagnostics carries it (``conv``: the protocol's converter)."""
+    return json.dumps(conv.unstructure(to_lsp(d, st), T.Diagnostic))
 
 
 def log_failure(ls: LanguageServer, what: str):

@@ -26,6 +26,16 @@ def error_response(protocol, msg_id, code: int, message: str):
     protocol._send_data({"jsonrpc": "2.0", "id": msg_id, "error": {"code": code, "message": message}})
 
 
+def send_text(protocol, body: str):
+    """A message already made JSON text, framed as pygls's _send_data frames
+    the text it dumps (json.dumps' ASCII: its Content-Length is its length)."""
+    import inspect
+    header = f"Content-Length: {len(body)}\r\nContent-Type: {protocol.CONTENT_TYPE}; charset={protocol.CHARSET}\r\n\r\n"
+    got = protocol.writer.write((header + body).encode(protocol.CHARSET))
+    if inspect.isawaitable(got):
+        asyncio.ensure_future(got)
+
+
 def say(server, text: str, level=T.MessageType.Warning):
     """One log line for the client and one on standard error."""
     log.warning("%s", text)
