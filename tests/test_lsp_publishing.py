@@ -44,3 +44,14 @@ def test_an_unchanged_finding_is_not_converted_again():
     st, conv = State(1, TEXT + "\n", PATH), default_converter()
     got = sent.forms(PATH, diags, st.lines, lambda d: calls.append(d) or lsp_json(d, st, conv))
     assert got == want and calls == []
+
+
+def test_a_memo_makes_only_what_the_last_call_did_not_have():
+    from matc.lsp.publishing import Memo
+    memo, made = Memo(), []
+    assert memo.of("p", ["a", "b"], lambda x: made.append(x) or x.upper()) == ["A", "B"]
+    assert memo.of("p", ["b", "c", "b"], lambda x: made.append(x) or x.upper()) == ["B", "C", "B"]
+    assert memo.of("p", ["a"], lambda x: made.append(x) or x.upper()) == ["A"]    # "a" was not in the last call
+    assert made == ["a", "b", "c", "a"]
+    memo.forget("p")
+    assert memo.of("p", ["c"], lambda x: made.append(x) or x.upper()) == ["C"] and made[-1] == "c"

@@ -114,7 +114,7 @@ def _warm_up() -> None:
         pass
 
 
-def _answer(job: dict, session, pieces, cancelled: bool) -> dict:
+def _answer(job: dict, session, pieces, texts, cancelled: bool) -> dict:
     """The reply to a lint or format job (see main), done in the session."""
     from matc.frontend.incremental import Cancelled
     job_id = job.get("id")
@@ -125,7 +125,9 @@ def _answer(job: dict, session, pieces, cancelled: bool) -> dict:
             if "format" in job:
                 return {"id": job_id, "pieces": laid_out(job["text"], job["path"], session.chunks, pieces,
                                                          job["format"])}
-            return {"id": job_id, "diagnostics": [encode(d) for d in lint(job["text"], job["path"])]}
+            # each finding's JSON text (matc.lsp.linting reads them back), kept by the finding
+            return {"id": job_id, "diagnostics": texts.of(job["path"], lint(job["text"], job["path"]),
+                                                          lambda d: json.dumps(encode(d)))}
     except Cancelled:
         return {"id": job_id, "cancelled": True}
     except Exception as e:          # said to the server, which logs it; the process goes on
@@ -135,8 +137,9 @@ def _answer(job: dict, session, pieces, cancelled: bool) -> dict:
 
 def main() -> None:
     """Jobs, one JSON line each: {"id", "text", "path"} is answered with
-    {"id", "diagnostics"} (or {"id", "error"}, or {"id", "cancelled": true}
-    when {"cancel": id} came before it was done); {"id", "text", "path",
+    {"id", "diagnostics": the JSON text of each one's encode} (or {"id",
+    "error"}, or {"id", "cancelled": true} when {"cancel": id} came before
+    it was done); {"id", "text", "path",
     "format": lines or null} with {"id", "pieces"} (see laid_out);
     {"forget": path} drops what is kept of a closed document and is not
     answered.  What is kept between
@@ -146,6 +149,7 @@ def main() -> None:
     import threading
     from matc.frontend.format_pieces import PieceCache
     from matc.frontend.incremental import Session
+    from matc.lsp.publishing import Memo
     from matc.system import collector
     _warm_up()      # before tune(): what it loads is left out of collections
     collector.tune()
@@ -154,6 +158,7 @@ def main() -> None:
     sys.stdout = sys.stderr
     session, jobs, cancelled, running = Session(), queue.Queue(), set(), [None]
     pieces = PieceCache()       # each document's declarations as laid out last (a "format" job)
+    texts = Memo()              # each document's findings as JSON text, as last sent
 
     def read():     # a thread: a cancel must be seen while a lint runs
         try:
@@ -177,9 +182,10 @@ def main() -> None:
         if "forget" in job:
             session.forget(job["forget"])
             pieces.forget(job["forget"])
+            texts.forget(job["forget"])
             continue
         running[0] = job_id = job.get("id")
-        reply = _answer(job, session, pieces, job_id in cancelled or not reading.is_alive())
+        reply = _answer(job, session, pieces, texts, job_id in cancelled or not reading.is_alive())
         running[0] = None
         cancelled.discard(job_id)
         try:

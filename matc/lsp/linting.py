@@ -20,6 +20,7 @@ import sys
 from typing import Optional
 
 from matc.lsp.lint_worker import decode
+from matc.lsp.publishing import Memo
 
 log = logging.getLogger("matc.lsp")
 #: The longest reply line read from a lint process (113,000 findings are ~30 MB).
@@ -61,6 +62,7 @@ class Linters:
         self.last: dict[str, _Worker] = {}          # path -> the process that linted it last
         self.ids = itertools.count(1)
         self._stopping: set = set()                 # tasks that wait for a stopped job's end
+        self.read = Memo()                          # each document's findings, by their JSON text as last read
 
     async def _start(self):
         return await asyncio.create_subprocess_exec(
@@ -101,7 +103,7 @@ class Linters:
         reply = await self._job({"text": text, "path": path}, path, False)
         if reply is None:
             return await in_server(text, path)
-        return [decode(d) for d in reply["diagnostics"]]
+        return self.read.of(path, reply["diagnostics"], lambda t: decode(json.loads(t)))
 
     async def format(self, text: str, path: str, lines, in_server):
         """matc.lsp.lint_worker.laid_out of the text, in the process that
@@ -175,6 +177,7 @@ class Linters:
 
     def forget(self, path: str):
         """The document closed: its process drops what it kept of it."""
+        self.read.forget(path)
         w = self.last.pop(path, None)
         if w is not None:
             try:

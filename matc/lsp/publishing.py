@@ -50,3 +50,28 @@ class Published:
 
     def forget(self, path: str):
         self._kept.pop(path, None)
+
+
+class Memo:
+    """By path: what ``make`` made of each item of the last call, so that a
+    call after an edit makes only what the edit changed (bounded by one
+    call).  The lint process keeps each finding's JSON text by the finding,
+    the server each finding by its text: a reply of 280 findings was dumped,
+    read and decoded whole at each edit (~4 ms)."""
+
+    def __init__(self):
+        self._kept: dict[str, dict] = {}
+
+    def of(self, path: str, items, make: Callable) -> list:
+        old, new, out = self._kept.get(path, {}), {}, []
+        for x in items:
+            got = old.get(x)
+            if got is None:
+                got = make(x)
+            new[x] = got
+            out.append(got)
+        self._kept[path] = new
+        return out
+
+    def forget(self, path: str):
+        self._kept.pop(path, None)
