@@ -28,10 +28,12 @@ def error_response(protocol, msg_id, code: int, message: str):
 
 def send_text(protocol, body: str):
     """A message already made JSON text, framed as pygls's _send_data frames
-    the text it dumps (json.dumps' ASCII: its Content-Length is its length)."""
+    the text it dumps (its Content-Length counts the encoded bytes, so a
+    text that is not ASCII is framed right too)."""
     import inspect
-    header = f"Content-Length: {len(body)}\r\nContent-Type: {protocol.CONTENT_TYPE}; charset={protocol.CHARSET}\r\n\r\n"
-    got = protocol.writer.write((header + body).encode(protocol.CHARSET))
+    data = body.encode(protocol.CHARSET)
+    header = f"Content-Length: {len(data)}\r\nContent-Type: {protocol.CONTENT_TYPE}; charset={protocol.CHARSET}\r\n\r\n"
+    got = protocol.writer.write(header.encode("ascii") + data)
     if inspect.isawaitable(got):
         asyncio.ensure_future(got)
 
