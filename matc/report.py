@@ -31,7 +31,7 @@ def remember_source(path: str, text: str) -> None:
     can be drawn under it; outside a run, nothing is kept.  Only text sources
     are remembered: a binary stream has no lines to show."""
     state = current()
-    if state is not None:
+    if state is not None and state.sources.get(path) is not text:     # each import of common.mat: kept
         state.sources[path] = text
         state.line_index.pop(path, None)
 

@@ -145,7 +145,9 @@ class _Watcher:
     def _saved(self, seen: float) -> None:
         from matc.verse import sync
         from matc.verse.transport import VerseError
+        from matc.system.run_state import forget_files
         cpu = time.process_time()
+        forget_files()          # the whole watch is one run: what it imports may have changed too
         program, diags = compile_materials([self.file], self.color)
         if program is None:
             names = ", ".join(self.materials)

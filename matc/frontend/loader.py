@@ -76,6 +76,8 @@ class _Imports:
         base = Path.cwd() if top in ("<stdin>", "-") else Path(top).parent
         self.search = stdlib_dirs(extra)
         self.roots = [r for r in (_real(d) for d in [base] + self.search) if r is not None]
+        #: what an import's resolution depends on beyond its directory and name
+        self.key = (tuple(map(str, self.search)), tuple(self.roots))
         self.edges: dict[str, list[str]] = {}
         self.visited: set[str] = set()
 
@@ -169,11 +171,10 @@ def _collect_imports(module, path, key, scope, diags, graph: _Imports) -> list:
     for item in module.items:
         if not isinstance(item, A.ImportDecl):
             continue
-        target, problem = _resolve_import(item.path, path, graph)
+        target, sub_key, problem = _found_import(item.path, path, graph)
         if target is None:
             diags.append(diag("E103", problem, item.span))
             continue
-        sub_key = _real(target) or str(target)
         found.append((item, sub_key))
         edges.append(sub_key)
         if sub_key in graph.visited:
@@ -181,7 +182,7 @@ def _collect_imports(module, path, key, scope, diags, graph: _Imports) -> list:
         graph.visited.add(sub_key)
         # The checked real path is what is read, not the name a symlink could
         # be swapped under meanwhile.
-        text, errs = _read_import(sub_key, str(target))
+        text, errs = _import_text(sub_key, str(target))
         diags += [d if d.span else diag(d.code, d.message, item.span) for d in errs]
         if text is None:
             continue
@@ -229,10 +230,26 @@ def unsaved_texts(texts: dict[str, str]):
         _UNSAVED.reset(token)
 
 
-def _read_import(real: str, name: str) -> tuple[Optional[str], list[Diagnostic]]:
+def _import_text(real: str, name: str) -> tuple[Optional[str], list[Diagnostic]]:
+    """The text of the imported file ``real`` (shown as ``name``) and the
+    diagnostics of reading it: the unsaved text where one stands for it, else
+    what the run read of it, read once per run (a thousand files importing
+    common.mat read it once: reading it again, with read_file's checks, was
+    most of the 8 % that imports took of linting them)."""
     unsaved = _UNSAVED.get()
     if real in unsaved:
         return unsaved[real], []
+    from matc.system.run_state import current
+    state = current()
+    if state is None:
+        return _read_import(real, name)
+    got = state.import_texts.get((real, name))
+    if got is None:
+        got = state.import_texts[real, name] = _read_import(real, name)
+    return got
+
+
+def _read_import(real: str, name: str) -> tuple[Optional[str], list[Diagnostic]]:
     try:
         data = read_file(real, MAX_TEXT_BYTES)
     except ReadError as e:
@@ -262,8 +279,33 @@ def resolve_import(name: str, importer: str, import_path: Sequence[str] = ()) ->
     return _resolve_import(name, importer, _Imports(importer, import_path))
 
 
+def _found_import(name: str, importer: str, graph: _Imports) -> tuple[Optional[Path], str, str]:
+    """(the file ``import "name"`` in ``importer`` reads, its real path, "")
+    or (None, "", why not); once per run for each importing directory, name
+    and graph.key, which decide it (only what was found is kept: a refusal
+    is rare, and its message may name the importer)."""
+    from matc.system.run_state import current
+    state = current()
+    if state is None:
+        return _lookup(name, importer, graph)
+    where = ("-", os.getcwd()) if importer in ("<stdin>", "-") else os.path.dirname(importer)
+    key = (where, name, graph.key)
+    got = state.resolved_imports.get(key)
+    if got is None:
+        got = _lookup(name, importer, graph)
+        if got[0] is not None:
+            state.resolved_imports[key] = got
+    return got
+
+
 def _resolve_import(name: str, importer: str, graph: _Imports) -> tuple[Optional[Path], str]:
-    """The file ``import "name"`` in ``importer`` reads, or None and why not.
+    target, _, problem = _lookup(name, importer, graph)
+    return target, problem
+
+
+def _lookup(name: str, importer: str, graph: _Imports) -> tuple[Optional[Path], str, str]:
+    """(the file ``import "name"`` in ``importer`` reads, its real path, "")
+    or (None, "", why not).
 
     The first candidate that exists decides: beside the importer, then each
     directory of the configuration's import-path and of $MATC_PATH, then the
@@ -271,7 +313,7 @@ def _resolve_import(name: str, importer: str, graph: _Imports) -> tuple[Optional
     real path lies inside one of ``graph.roots``; nothing is opened here."""
     bad = _bad_name(name)
     if bad:
-        return None, bad
+        return None, "", bad
     base = Path.cwd() if importer in ("<stdin>", "-") else Path(importer).parent
     dirs = [base] + graph.search
     for d in dirs:
@@ -282,14 +324,14 @@ def _resolve_import(name: str, importer: str, graph: _Imports) -> tuple[Optional
             continue
         real = _real(p)
         if real is None or not graph.allowed(real):
-            return None, (f"refusing to import \"{display(name)}\": {display_path(real or p)} is outside "
-                          f"the project ({display_path(graph.roots[0]) if graph.roots else '.'}), "
-                          "MATC_PATH and the stdlib; add its directory to MATC_PATH to allow it")
+            return None, "", (f"refusing to import \"{display(name)}\": {display_path(real or p)} is outside "
+                              f"the project ({display_path(graph.roots[0]) if graph.roots else '.'}), "
+                              "MATC_PATH and the stdlib; add its directory to MATC_PATH to allow it")
         if not stat.S_ISREG(st.st_mode):
-            return None, f"cannot import \"{display(name)}\": {display_path(p)} is not a regular file"
-        return p, ""
+            return None, "", f"cannot import \"{display(name)}\": {display_path(p)} is not a regular file"
+        return p, real, ""
     where = ", ".join(display_path(d) for d in graph.search) or "no stdlib directory"
-    return None, f"cannot find \"{display(name)}\" beside {display_path(importer)} or in the stdlib ({where})"
+    return None, "", f"cannot find \"{display(name)}\" beside {display_path(importer)} or in the stdlib ({where})"
 
 
 def _define_fns(module, scope: ModuleScope, diags, origin: str):

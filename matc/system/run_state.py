@@ -32,6 +32,13 @@ class RunState:
     #: (name, text) of an imported file -> its parse (module, syntax
     #: diagnostics): a thousand files importing common.mat parse it once
     parsed_imports: dict = field(default_factory=dict)
+    #: (importing directory, import name, search directories, allowed roots)
+    #: -> where the import was found (matc.frontend.loader): the same for
+    #: every file of one directory, so resolved once
+    resolved_imports: dict = field(default_factory=dict)
+    #: real path of an imported file -> (its text or None, the diagnostics of
+    #: reading it): read once (see forget_files for runs that last)
+    import_texts: dict = field(default_factory=dict)
     #: (st_dev, st_ino) of each pipe read -> its bytes, or the ReadError
     #: reading it gave (matc.system.inputs.read_file: a pipe is read once)
     pipes: dict = field(default_factory=dict)
@@ -59,6 +66,16 @@ def run_scope() -> Iterator[RunState]:
         yield state
     finally:
         _CURRENT.reset(token)
+
+
+def forget_files() -> None:
+    """Forget which files the run in progress found and read for its imports:
+    a run that lasts (matc watch recompiling on every save) sees the files as
+    they are now, not as they were when it began."""
+    state = _CURRENT.get()
+    if state is not None:
+        state.resolved_imports.clear()
+        state.import_texts.clear()
 
 
 def in_run(fn):
