@@ -215,6 +215,7 @@ def _lint_parallel(jobs, kind, scene, workers) -> Optional[tuple[list, list]]:
         ctx = multiprocessing.get_context("fork")
     except ValueError:
         return None
+    _warm_up()
     try:
         with ctx.Pool(workers) as pool:
             parts = pool.map(_lint_chunk, [(jobs[i::workers], kind, scene) for i in range(workers)])
@@ -224,6 +225,18 @@ def _lint_parallel(jobs, kind, scene, workers) -> Optional[tuple[list, list]]:
     for i, (_, got) in enumerate(parts):
         out[i::workers] = got
     return parts[0][0], out
+
+
+def _warm_up() -> None:
+    """Lint a small text before forking: every worker inherits the front end's
+    and the passes' modules, a parser and their tables instead of making its
+    own (0.15 CPU s a worker; the same wall on idle cores, less on busy ones)."""
+    from matc.frontend.loader import load_source
+    from matc.passes import graph_findings
+    for m in load_source("material m { output color(front: 1) }\n", "<warm-up>").materials:
+        graph_findings(m)       # what it finds is dropped
+    from matc.system.collector import freeze_loaded
+    freeze_loaded()
 
 
 def _lint_jobs(jobs, kind, scene) -> tuple[list, list, bool]:

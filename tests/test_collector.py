@@ -99,3 +99,22 @@ def test_a_lint_process_loads_the_front_end_and_passes_before_its_first_job():
     got = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120,
                          stdin=subprocess.DEVNULL)
     assert got.stderr.split()[-3:] == ["True"] * 3, got.stderr
+
+
+def test_freeze_loaded_freezes_only_what_a_tuned_process_loaded():
+    """Before lint forks its workers: in matc's own process what was loaded
+    since tune() is frozen too; a program using matc as a library keeps its
+    collector as it was."""
+    from matc.system.collector import freeze_loaded
+    if gc.get_freeze_count() == 0:
+        freeze_loaded()
+        assert gc.get_freeze_count() == 0
+    probe = ("import gc, sys\n"
+             "from matc.system import collector\n"
+             "collector.tune()\n"
+             "frozen = gc.get_freeze_count()\n"
+             "loaded = [[i] for i in range(1000)]\n"
+             "collector.freeze_loaded()\n"
+             "print(gc.get_freeze_count() - frozen >= 1000, file=sys.stderr)\n")
+    got = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert got.stderr.split()[-1:] == ["True"], got.stderr

@@ -485,3 +485,21 @@ def test_an_imported_file_is_parsed_once_a_run(tmp_path, monkeypatch):
     alone = api.lint([str(tmp_path / "m7.mat")])
     mine = [d for d in together.diagnostics if d.span and d.span.file.endswith("m7.mat")]
     assert [(d.code, d.span.line) for d in mine] == [(d.code, d.span.line) for d in alone.diagnostics]
+
+
+def test_the_warm_up_before_forking_loads_the_front_end_and_leaves_the_run_as_it_was():
+    """What lint does before it forks its workers (they inherit it): the
+    passes loaded, a parser built, and nothing of its small text in the run."""
+    import subprocess
+    import sys
+    probe = ("import sys\n"
+             "from matc import compiler\n"
+             "from matc.frontend import parser\n"
+             "from matc.system.run_state import run_scope\n"
+             "with run_scope() as state:\n"
+             "    compiler._warm_up()\n"
+             "    kept = (state.sources, state.inputs, state.parsed_imports, state.import_texts)\n"
+             "print(*[m in sys.modules for m in ('matc.frontend.lower', 'matc.passes.lint', 'matc.passes.ranges')],"
+             " len(parser._IDLE) > 0, any(kept), file=sys.stderr)\n")
+    got = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert got.stderr.split()[-5:] == ["True"] * 4 + ["False"], got.stderr

@@ -32,3 +32,11 @@ def tune() -> None:
     functions, classes: never garbage) left out of every later pass."""
     gc.freeze()
     gc.set_threshold(YOUNG, MIDDLE, OLD)
+
+
+def freeze_loaded() -> None:
+    """In a process tune() tuned, leave what was loaded since out of every
+    later pass too: before a fork, so that the workers' passes neither walk
+    nor (touching each object's header) copy the pages they share."""
+    if gc.get_freeze_count():
+        gc.freeze()
