@@ -200,6 +200,7 @@ def _lint(jobs, kind, scene=None) -> tuple[list, list]:
 
 
 PARALLEL_LINT_MIN_FILES = 32   # below this, forking costs more than it saves
+LINT_PARTS_PER_WORKER = 4
 
 
 def _lint_chunk(args):
@@ -216,14 +217,18 @@ def _lint_parallel(jobs, kind, scene, workers) -> Optional[tuple[list, list]]:
     except ValueError:
         return None
     _warm_up()
+    # More parts than workers, taken as each worker is free: a worker on a
+    # core another process keeps busy lints fewer files instead of holding
+    # the run up (each part reads the scene again: then one a worker).
+    n = workers * (LINT_PARTS_PER_WORKER if scene is None else 1)
     try:
         with ctx.Pool(workers) as pool:
-            parts = pool.map(_lint_chunk, [(jobs[i::workers], kind, scene) for i in range(workers)])
+            parts = pool.map(_lint_chunk, [(jobs[i::n], kind, scene) for i in range(n)], chunksize=1)
     except (OSError, RuntimeError):
         return None
     out: list = [None] * len(jobs)
     for i, (_, got) in enumerate(parts):
-        out[i::workers] = got
+        out[i::n] = got
     return parts[0][0], out
 
 

@@ -503,3 +503,17 @@ def test_the_warm_up_before_forking_loads_the_front_end_and_leaves_the_run_as_it
              " len(parser._IDLE) > 0, any(kept), file=sys.stderr)\n")
     got = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
     assert got.stderr.split()[-5:] == ["True"] * 4 + ["False"], got.stderr
+
+
+def test_files_linted_in_parts_on_several_workers_come_back_in_order(tmp_path):
+    """More parts than workers (taken as each worker is free): every file's
+    findings are the ones it gets in this process, in the order given."""
+    from matc import compiler
+    files = [tmp_path / f"m{i:02}.mat" for i in range(37)]
+    for i, f in enumerate(files):
+        write(f, WARNED if i % 3 == 0 else CLEAN if i % 3 == 1 else WARNED.replace("m", f"mat{i}", 1))
+    jobs = [compiler._Job(str(f), None) for f in files]
+    alone = compiler._lint(jobs, None)
+    assert sum(1 for d in alone[1] if d) >= 20          # enough findings to tell an order
+    assert compiler._lint_parallel(jobs, None, None, 2) == alone
+    assert compiler._lint_parallel(jobs, None, None, 3) == alone
