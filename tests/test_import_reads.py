@@ -81,3 +81,15 @@ def test_an_import_found_in_one_directory_is_not_taken_for_another(tmp_path):
         assert [d.code for d in diags if d.code == "E103"] == ["E103"]
         assert any("outside the project" in d.message for d in diags)
         assert _codes(good / "a.mat") == []
+
+
+def test_one_run_resolves_the_directories_imports_may_come_from_once(tmp_path, monkeypatch):
+    (tmp_path / "common.mat").write_text("fn f(x) = x * 2\n")
+    files = [tmp_path / f"g{i}.mat" for i in range(5)]
+    for f in files:
+        f.write_text(USES_F)
+    resolved, real = [], loader._real
+    monkeypatch.setattr(loader, "_real", lambda p: (resolved.append(str(p)), real(p))[1])
+    with run_scope():
+        assert all(_codes(f) == [] for f in files)
+    assert resolved.count(str(tmp_path)) == 1 and len(resolved) == len(set(resolved))

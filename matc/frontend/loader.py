@@ -28,6 +28,7 @@ from typing import Optional, Sequence
 from matc.diagnostics import Diagnostic, Note, dedupe, diag
 from matc.display import display, display_path, unsafe
 from matc.system.inputs import ReadError, decode_text, read_file
+from matc.system.run_state import current as current_run
 from matc.limits import MAX_IMPORT_NAME_CHARS, MAX_TEXT_BYTES
 from matc.report import remember_source
 from matc.frontend import ast as A
@@ -75,7 +76,7 @@ class _Imports:
     def __init__(self, top: str, extra: Sequence[str] = ()):
         base = Path.cwd() if top in ("<stdin>", "-") else Path(top).parent
         self.search = stdlib_dirs(extra)
-        self.roots = [r for r in (_real(d) for d in [base] + self.search) if r is not None]
+        self.roots = [r for r in (_real_dir(d) for d in [base] + self.search) if r is not None]
         #: what an import's resolution depends on beyond its directory and name
         self.key = (tuple(map(str, self.search)), tuple(self.roots))
         self.edges: dict[str, list[str]] = {}
@@ -100,6 +101,18 @@ def _real(p: Path) -> Optional[str]:
         return os.path.realpath(p)
     except (OSError, ValueError):
         return None
+
+
+def _real_dir(d: Path) -> Optional[str]:
+    """_real of a directory imports may come from, once per run (each of a
+    thousand files linted has the same: resolving them again was 4 % of it)."""
+    state = current_run()
+    if state is None:
+        return _real(d)
+    key = str(d)
+    if key not in state.real_dirs:
+        state.real_dirs[key] = _real(d)
+    return state.real_dirs[key]
 
 
 def _inside(real: str, root: str) -> bool:
@@ -200,8 +213,7 @@ def _parse_import(text: str, name: str):
     """The parse of an imported text (by the editor's kept chunks where an
     incremental session is active), once per run for each text (the parse
     is only read, never changed, by what lowers it)."""
-    from matc.system.run_state import current
-    state = current()
+    state = current_run()
     if state is None:
         return incremental.parse_source(text, name)
     key = (name, text)
@@ -239,8 +251,7 @@ def _import_text(real: str, name: str) -> tuple[Optional[str], list[Diagnostic]]
     unsaved = _UNSAVED.get()
     if real in unsaved:
         return unsaved[real], []
-    from matc.system.run_state import current
-    state = current()
+    state = current_run()
     if state is None:
         return _read_import(real, name)
     got = state.import_texts.get((real, name))
@@ -284,8 +295,7 @@ def _found_import(name: str, importer: str, graph: _Imports) -> tuple[Optional[P
     or (None, "", why not); once per run for each importing directory, name
     and graph.key, which decide it (only what was found is kept: a refusal
     is rare, and its message may name the importer)."""
-    from matc.system.run_state import current
-    state = current()
+    state = current_run()
     if state is None:
         return _lookup(name, importer, graph)
     where = ("-", os.getcwd()) if importer in ("<stdin>", "-") else os.path.dirname(importer)

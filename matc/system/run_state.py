@@ -36,6 +36,8 @@ class RunState:
     #: -> where the import was found (matc.frontend.loader): the same for
     #: every file of one directory, so resolved once
     resolved_imports: dict = field(default_factory=dict)
+    #: a directory an import may be read from -> its real path (or None)
+    real_dirs: dict = field(default_factory=dict)
     #: real path of an imported file -> (its text or None, the diagnostics of
     #: reading it): read once (see forget_files for runs that last)
     import_texts: dict = field(default_factory=dict)
@@ -75,6 +77,7 @@ def forget_files() -> None:
     state = _CURRENT.get()
     if state is not None:
         state.resolved_imports.clear()
+        state.real_dirs.clear()
         state.import_texts.clear()
 
 
