@@ -115,6 +115,16 @@ def _real_dir(d: Path) -> Optional[str]:
     return state.real_dirs[key]
 
 
+def _real_file(p: Path) -> Optional[str]:
+    """_real of the file linted: its directory's, kept for the run, and its
+    name where that is no symbolic link (realpath's walk of every directory
+    above it for each of a thousand files was 2 % of linting them)."""
+    if os.name != "posix" or p.name in ("", ".", "..") or "\0" in str(p) or os.path.islink(p):
+        return _real(p)
+    d = _real_dir(p.parent)
+    return os.path.join(d, p.name) if d is not None else None
+
+
 def _inside(real: str, root: str) -> bool:
     try:
         return os.path.commonpath([real, root]) == root
@@ -146,7 +156,7 @@ def load_module(module, path: str, import_path: Sequence[str] = (), approx_error
     diags: list[Diagnostic] = list(syntax)
     scope = ModuleScope()
     graph = _Imports(path, import_path)
-    top = _real(Path(path)) if path not in ("<stdin>", "-") else None
+    top = _real_file(Path(path)) if path not in ("<stdin>", "-") else None
     top = top or path
     graph.visited.add(top)
     imports = _collect_imports(module, path, top, scope, diags, graph)
