@@ -200,6 +200,7 @@ def _lint(jobs, kind, scene=None) -> tuple[list, list]:
 
 
 PARALLEL_LINT_MIN_FILES = 32   # below this, forking costs more than it saves
+LINT_PARTS_PER_WORKER = 4
 
 
 def _lint_chunk(args):
@@ -215,15 +216,32 @@ def _lint_parallel(jobs, kind, scene, workers) -> Optional[tuple[list, list]]:
         ctx = multiprocessing.get_context("fork")
     except ValueError:
         return None
+    _warm_up()
+    # More parts than workers, taken as each worker is free: a worker on a
+    # core another process keeps busy lints fewer files instead of holding
+    # the run up (each part reads the scene again: then one a worker).
+    n = workers * (LINT_PARTS_PER_WORKER if scene is None else 1)
     try:
         with ctx.Pool(workers) as pool:
-            parts = pool.map(_lint_chunk, [(jobs[i::workers], kind, scene) for i in range(workers)])
+            parts = pool.map(_lint_chunk, [(jobs[i::n], kind, scene) for i in range(n)], chunksize=1)
     except (OSError, RuntimeError):
         return None
     out: list = [None] * len(jobs)
     for i, (_, got) in enumerate(parts):
-        out[i::workers] = got
+        out[i::n] = got
     return parts[0][0], out
+
+
+def _warm_up() -> None:
+    """Lint a small text before forking: every worker inherits the front end's
+    and the passes' modules, a parser and their tables instead of making its
+    own (0.15 CPU s a worker; the same wall on idle cores, less on busy ones)."""
+    from matc.frontend.loader import load_source
+    from matc.passes import graph_findings
+    for m in load_source("material m { output color(front: 1) }\n", "<warm-up>").materials:
+        graph_findings(m)       # what it finds is dropped
+    from matc.system.collector import freeze_loaded
+    freeze_loaded()
 
 
 def _lint_jobs(jobs, kind, scene) -> tuple[list, list, bool]:

@@ -28,6 +28,7 @@ from typing import Optional, Sequence
 from matc.diagnostics import Diagnostic, Note, dedupe, diag
 from matc.display import display, display_path, unsafe
 from matc.system.inputs import ReadError, decode_text, read_file
+from matc.system.run_state import current as current_run
 from matc.limits import MAX_IMPORT_NAME_CHARS, MAX_TEXT_BYTES
 from matc.report import remember_source
 from matc.frontend import ast as A
@@ -75,7 +76,9 @@ class _Imports:
     def __init__(self, top: str, extra: Sequence[str] = ()):
         base = Path.cwd() if top in ("<stdin>", "-") else Path(top).parent
         self.search = stdlib_dirs(extra)
-        self.roots = [r for r in (_real(d) for d in [base] + self.search) if r is not None]
+        self.roots = [r for r in (_real_dir(d) for d in [base] + self.search) if r is not None]
+        #: what an import's resolution depends on beyond its directory and name
+        self.key = (tuple(map(str, self.search)), tuple(self.roots))
         self.edges: dict[str, list[str]] = {}
         self.visited: set[str] = set()
 
@@ -98,6 +101,28 @@ def _real(p: Path) -> Optional[str]:
         return os.path.realpath(p)
     except (OSError, ValueError):
         return None
+
+
+def _real_dir(d: Path) -> Optional[str]:
+    """_real of a directory imports may come from, once per run (each of a
+    thousand files linted has the same: resolving them again was 4 % of it)."""
+    state = current_run()
+    if state is None:
+        return _real(d)
+    key = str(d)
+    if key not in state.real_dirs:
+        state.real_dirs[key] = _real(d)
+    return state.real_dirs[key]
+
+
+def _real_file(p: Path) -> Optional[str]:
+    """_real of the file linted: its directory's, kept for the run, and its
+    name where that is no symbolic link (realpath's walk of every directory
+    above it for each of a thousand files was 2 % of linting them)."""
+    if os.name != "posix" or p.name in ("", ".", "..") or "\0" in str(p) or os.path.islink(p):
+        return _real(p)
+    d = _real_dir(p.parent)
+    return os.path.join(d, p.name) if d is not None else None
 
 
 def _inside(real: str, root: str) -> bool:
@@ -131,7 +156,7 @@ def load_module(module, path: str, import_path: Sequence[str] = (), approx_error
     diags: list[Diagnostic] = list(syntax)
     scope = ModuleScope()
     graph = _Imports(path, import_path)
-    top = _real(Path(path)) if path not in ("<stdin>", "-") else None
+    top = _real_file(Path(path)) if path not in ("<stdin>", "-") else None
     top = top or path
     graph.visited.add(top)
     imports = _collect_imports(module, path, top, scope, diags, graph)
@@ -169,11 +194,10 @@ def _collect_imports(module, path, key, scope, diags, graph: _Imports) -> list:
     for item in module.items:
         if not isinstance(item, A.ImportDecl):
             continue
-        target, problem = _resolve_import(item.path, path, graph)
+        target, sub_key, problem = _found_import(item.path, path, graph)
         if target is None:
             diags.append(diag("E103", problem, item.span))
             continue
-        sub_key = _real(target) or str(target)
         found.append((item, sub_key))
         edges.append(sub_key)
         if sub_key in graph.visited:
@@ -181,7 +205,7 @@ def _collect_imports(module, path, key, scope, diags, graph: _Imports) -> list:
         graph.visited.add(sub_key)
         # The checked real path is what is read, not the name a symlink could
         # be swapped under meanwhile.
-        text, errs = _read_import(sub_key, str(target))
+        text, errs = _import_text(sub_key, str(target))
         diags += [d if d.span else diag(d.code, d.message, item.span) for d in errs]
         if text is None:
             continue
@@ -199,8 +223,7 @@ def _parse_import(text: str, name: str):
     """The parse of an imported text (by the editor's kept chunks where an
     incremental session is active), once per run for each text (the parse
     is only read, never changed, by what lowers it)."""
-    from matc.system.run_state import current
-    state = current()
+    state = current_run()
     if state is None:
         return incremental.parse_source(text, name)
     key = (name, text)
@@ -229,10 +252,25 @@ def unsaved_texts(texts: dict[str, str]):
         _UNSAVED.reset(token)
 
 
-def _read_import(real: str, name: str) -> tuple[Optional[str], list[Diagnostic]]:
+def _import_text(real: str, name: str) -> tuple[Optional[str], list[Diagnostic]]:
+    """The text of the imported file ``real`` (shown as ``name``) and the
+    diagnostics of reading it: the unsaved text where one stands for it, else
+    what the run read of it, read once per run (a thousand files importing
+    common.mat read it once: reading it again, with read_file's checks, was
+    most of the 8 % that imports took of linting them)."""
     unsaved = _UNSAVED.get()
     if real in unsaved:
         return unsaved[real], []
+    state = current_run()
+    if state is None:
+        return _read_import(real, name)
+    got = state.import_texts.get((real, name))
+    if got is None:
+        got = state.import_texts[real, name] = _read_import(real, name)
+    return got
+
+
+def _read_import(real: str, name: str) -> tuple[Optional[str], list[Diagnostic]]:
     try:
         data = read_file(real, MAX_TEXT_BYTES)
     except ReadError as e:
@@ -262,8 +300,32 @@ def resolve_import(name: str, importer: str, import_path: Sequence[str] = ()) ->
     return _resolve_import(name, importer, _Imports(importer, import_path))
 
 
+def _found_import(name: str, importer: str, graph: _Imports) -> tuple[Optional[Path], str, str]:
+    """(the file ``import "name"`` in ``importer`` reads, its real path, "")
+    or (None, "", why not); once per run for each importing directory, name
+    and graph.key, which decide it (only what was found is kept: a refusal
+    is rare, and its message may name the importer)."""
+    state = current_run()
+    if state is None:
+        return _lookup(name, importer, graph)
+    where = ("-", os.getcwd()) if importer in ("<stdin>", "-") else os.path.dirname(importer)
+    key = (where, name, graph.key)
+    got = state.resolved_imports.get(key)
+    if got is None:
+        got = _lookup(name, importer, graph)
+        if got[0] is not None:
+            state.resolved_imports[key] = got
+    return got
+
+
 def _resolve_import(name: str, importer: str, graph: _Imports) -> tuple[Optional[Path], str]:
-    """The file ``import "name"`` in ``importer`` reads, or None and why not.
+    target, _, problem = _lookup(name, importer, graph)
+    return target, problem
+
+
+def _lookup(name: str, importer: str, graph: _Imports) -> tuple[Optional[Path], str, str]:
+    """(the file ``import "name"`` in ``importer`` reads, its real path, "")
+    or (None, "", why not).
 
     The first candidate that exists decides: beside the importer, then each
     directory of the configuration's import-path and of $MATC_PATH, then the
@@ -271,7 +333,7 @@ def _resolve_import(name: str, importer: str, graph: _Imports) -> tuple[Optional
     real path lies inside one of ``graph.roots``; nothing is opened here."""
     bad = _bad_name(name)
     if bad:
-        return None, bad
+        return None, "", bad
     base = Path.cwd() if importer in ("<stdin>", "-") else Path(importer).parent
     dirs = [base] + graph.search
     for d in dirs:
@@ -282,14 +344,14 @@ def _resolve_import(name: str, importer: str, graph: _Imports) -> tuple[Optional
             continue
         real = _real(p)
         if real is None or not graph.allowed(real):
-            return None, (f"refusing to import \"{display(name)}\": {display_path(real or p)} is outside "
-                          f"the project ({display_path(graph.roots[0]) if graph.roots else '.'}), "
-                          "MATC_PATH and the stdlib; add its directory to MATC_PATH to allow it")
+            return None, "", (f"refusing to import \"{display(name)}\": {display_path(real or p)} is outside "
+                              f"the project ({display_path(graph.roots[0]) if graph.roots else '.'}), "
+                              "MATC_PATH and the stdlib; add its directory to MATC_PATH to allow it")
         if not stat.S_ISREG(st.st_mode):
-            return None, f"cannot import \"{display(name)}\": {display_path(p)} is not a regular file"
-        return p, ""
+            return None, "", f"cannot import \"{display(name)}\": {display_path(p)} is not a regular file"
+        return p, real, ""
     where = ", ".join(display_path(d) for d in graph.search) or "no stdlib directory"
-    return None, f"cannot find \"{display(name)}\" beside {display_path(importer)} or in the stdlib ({where})"
+    return None, "", f"cannot find \"{display(name)}\" beside {display_path(importer)} or in the stdlib ({where})"
 
 
 def _define_fns(module, scope: ModuleScope, diags, origin: str):
