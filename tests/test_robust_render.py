@@ -307,11 +307,14 @@ def test_report_has_no_file_reading_code():
 @given(text=st.text(alphabet="ab\r\n\x1b", max_size=300), block=st.sampled_from([1, 2, 3, 16]))
 def test_any_line_of_a_remembered_source_is_found(text, block):
     import unittest.mock
+    # a path for each block size: the run keeps a source's line index while its text
+    # is the one remembered (report.remember_source), and the index is the block's
+    path = f"lines-{block}.mat"
     with unittest.mock.patch.object(report, "_BLOCK", block):
-        remember_source("lines.mat", text)
+        remember_source(path, text)
         lines = text.split("\n")
         for n in range(len(lines) + 2):
-            got = report._line_bounds(run_state.current(), "lines.mat", n)
+            got = report._line_bounds(run_state.current(), path, n)
             if 0 < n <= len(lines):
                 want = lines[n - 1][:-1] if lines[n - 1].endswith("\r") else lines[n - 1]
                 assert got is not None and text[got[1]:got[2]] == want
