@@ -441,6 +441,13 @@ def test_import_of_any_json_name_compiles_back_or_says_w620(tmp_path, name):
     import_and_compile(tmp_path, "json", _named_json(name))
 
 
+def test_a_label_made_a_name_stays_within_the_wires_length(tmp_path):
+    """Found by the test above: a label of twelve digits is written out_ and
+    its digits, 16 bytes, which E202 refuses; the name is cut to 15."""
+    run, mat = import_and_compile(tmp_path, "json", _named_json("000000000000"))
+    assert "output out_00000000000(" in mat and "W620" in run.text
+
+
 def test_diagnostics_in_import_headers_are_single_line_comments(tmp_path):
     """A VML diagnostic quotes the file's text (here a <filtered> that is not a
     boolean); in the .mat header it stays one comment line."""

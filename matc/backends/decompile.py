@@ -361,7 +361,8 @@ class _Decompiler:
     def output(self, i, f: ir.Output) -> str:
         label = f.label
         if not _LABEL_OK.match(label):
-            label = ident(label, "out") if label else "unlabelled"
+            # a name now, within the wire's length (ident's "out_" before 12 digits is 16 bytes)
+            label = ident(label, "out")[:ir.NAME_MAX_BYTES] if label else "unlabelled"
             self.note(i, f"output label {f.label!r} is not a name in the language; written as {label}")
         args = [f"{n}: {self.ref(i, n)}" for n in ("front", "back")
                 if self.link(i, n) is not None or (i, n) in self.zero]
