@@ -710,6 +710,32 @@ def test_watch_sends_one_command_per_constant_edit_and_stops_on_sigterm(verse_ho
     assert verse_host.wait_until(lambda h: h.received["connect_terminate"] >= 1, timeout=5)
 
 
+@pytest.mark.slow
+def test_watch_sees_an_edited_import_at_the_next_save(verse_host, tmp_path):
+    """The whole watch is one run, which reads each imported file once
+    (run_state): every save forgets them, so an import edited between two
+    saves is read again."""
+    lib, f = tmp_path / "lib.mat", tmp_path / "m.mat"
+    lib.write_text("fn tint(x) = x * rgb(0.1, 0.2, 0.3)\n")
+    f.write_text('import "lib.mat"\n\nmaterial m {\n    c = tint(1)\n    output color(front: c * light())\n}\n')
+    def reds(h) -> set:
+        return {fields.get("red") for _, fields in h.material_nodes().get("m", {}).values()}
+    p = _watch(f, verse_host)
+    try:
+        assert verse_host.wait_until(lambda h: len(h.material_nodes().get("m", {})) == 4, timeout=60)
+        assert 0.1 in reds(verse_host)
+        lib.write_text("fn tint(x) = x * rgb(0.75, 0.2, 0.3)\n")
+        time.sleep(0.3)
+        f.write_text(f.read_text() + "\n")                           # the next save of the watched file
+        assert verse_host.wait_until(lambda h: 0.75 in reds(h), timeout=30)
+        p.send_signal(signal.SIGINT)
+        err = p.communicate(timeout=20)[1]
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 128 + signal.SIGINT, err
+
+
 def _watch(f: Path, host, *extra):
     env = {**os.environ, **CREDS, "PYTHONPATH": str(ROOT)}
     return subprocess.Popen([sys.executable, "-m", "matc", "watch", str(f), "--server", host.server, *extra],
