@@ -78,15 +78,21 @@ def render(blender: str, packages: list, out: Path, size: int, samples: int) -> 
                          f"{', '.join(Path(p).stem for p in missing) or 'none missing'}):\n{tail}")
 
 
-def read_rgb(path: Path, size: int) -> np.ndarray:
-    """``path`` as (size, size, 3) uint8 display values (resized where it is another size)."""
+def _read_pixels(path: Path, size: int, pixel_type) -> np.ndarray:
+    """``path``'s pixels (size, size, channels), resized where it is another size."""
     import OpenImageIO as oiio
     buf = oiio.ImageBuf(str(path))
     if buf.has_error:
         raise SystemExit(f"blender_gallery: cannot read {path}: {buf.geterror()}")
     if (buf.spec().width, buf.spec().height) != (size, size):
         buf = oiio.ImageBufAlgo.resize(buf, roi=oiio.ROI(0, size, 0, size, 0, 1, 0, buf.nchannels))
-    px = np.asarray(buf.get_pixels(oiio.UINT8)).reshape(size, size, -1)
+    return np.asarray(buf.get_pixels(pixel_type)).reshape(size, size, -1)
+
+
+def read_rgb(path: Path, size: int) -> np.ndarray:
+    """``path`` as (size, size, 3) uint8 display values (resized where it is another size)."""
+    import OpenImageIO as oiio
+    px = _read_pixels(path, size, oiio.UINT8)
     return px[..., :3] if px.shape[2] >= 3 else np.repeat(px[..., :1], 3, axis=2)
 
 
@@ -94,13 +100,7 @@ def read_rendered(path: Path, size: int) -> np.ndarray:
     """Blender's linear render through the display transform matc's previews use: (size, size, 3) uint8."""
     import OpenImageIO as oiio
     from matc.imageio.tonemap import DisplayTransform
-    buf = oiio.ImageBuf(str(path))
-    if buf.has_error:
-        raise SystemExit(f"blender_gallery: cannot read {path}: {buf.geterror()}")
-    if (buf.spec().width, buf.spec().height) != (size, size):
-        buf = oiio.ImageBufAlgo.resize(buf, roi=oiio.ROI(0, size, 0, size, 0, 1, 0, buf.nchannels))
-    linear = np.asarray(buf.get_pixels(oiio.FLOAT)).reshape(size, size, -1)[..., :3]
-    return DisplayTransform().apply(linear)
+    return DisplayTransform().apply(_read_pixels(path, size, oiio.FLOAT)[..., :3])
 
 
 def sheet(names: list, previews: Path, renders: Path, size: int, path: Path) -> None:
