@@ -30,6 +30,20 @@ def pytest_sessionfinish(session, exitstatus):
     shutil.rmtree(_CACHE, ignore_errors=True)
 
 
+@pytest.hookimpl(tryfirst=True)
+def pytest_xdist_auto_num_workers(config):
+    """``-n auto``: one worker more than the cores this process may use.  The
+    suite waits on sockets, timers and child processes (a Verse host's resends,
+    a Dask worker's heartbeat, a signal's delivery: ~100 s of its tests' wall
+    time on the 2-core machine): with a worker a core, a core idles through
+    each wait; a worker more fills them.  PYTEST_XDIST_AUTO_NUM_WORKERS, as
+    pytest-xdist reads it, still decides where it is set."""
+    if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS"):
+        return None
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return cores + 1
+
+
 def pytest_collection_modifyitems(session, config, items):
     """The files that hold a test marked slow first, each file's tests
     together and in their order (so a fixture of a file's scope is made
