@@ -1,10 +1,12 @@
-""".ktx2 outputs (matc.imageio.ktx2): Basis Universal UASTC through libktx's binding pyktx
-(the ktx extra, which .ci/test installs where libktx is), read back with libktx itself;
-the refusals, and a missing pyktx, hold everywhere."""
+""".ktx2 outputs (matc.imageio.ktx2): Basis Universal UASTC, through libktx's binding pyktx where it is
+installed, else through Basis Universal's own encoder under Node.js (matc.imageio.ktx2_basis:
+@loaders.gl/textures, which .ci/test installs into .ci/node_modules), read back with Basis Universal's
+transcoder; the refusals, and a missing encoder, hold everywhere."""
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import sys
 from pathlib import Path
 
@@ -14,6 +16,7 @@ import pytest
 
 from cli_support import matc
 from matc.diagnostics import MatcError
+from matc.imageio import ktx2_basis
 from matc.imageio.files import choose_encoding
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -26,9 +29,28 @@ SIZE = 64
 MIN_PSNR, MAX_ERROR = 40.0, 32
 
 
-def needs_pyktx():
-    return pytest.importorskip("pyktx", reason="pyktx (the ktx extra) needs an installed libktx; .ci/test "
-                                               "installs it where there is one")
+CI_PACKAGE = ROOT / ".ci" / "node_modules" / "@loaders.gl" / "textures"
+
+
+@pytest.fixture(autouse=True)
+def basis_from_ci(monkeypatch):
+    """The encoder .ci/test installs, where MATC_BASIS_DIR does not name another."""
+    if not os.environ.get(ktx2_basis.ENV) and CI_PACKAGE.is_dir():
+        monkeypatch.setenv(ktx2_basis.ENV, str(CI_PACKAGE))
+
+
+def needs_encoder():
+    """Skip without node; with it, Basis Universal's encoder and transcoder must be there (.ci/test's
+    npm install step puts them in .ci/node_modules): these tests never skip in CI."""
+    if shutil.which("node") is None:
+        pytest.skip("node is not installed: Basis Universal's encoder (npm @loaders.gl/textures) needs it; "
+                    ".ci/run installs both")
+    node, why = ktx2_basis.find()
+    assert node is not None, f"{why}: run .ci/test's npm install step (it installs {ktx2_basis.PACKAGE})"
+
+
+def without_pyktx(monkeypatch):
+    monkeypatch.setitem(sys.modules, "pyktx", None)          # what an environment without it imports
 
 
 def bake_set(tmp_path, ext, *maps, extra=()):
@@ -40,16 +62,13 @@ def bake_set(tmp_path, ext, *maps, extra=()):
 
 
 def decoded(path, level=0):
-    """(levels, oetf, supercompression, key/values, level ``level`` as (H, W, 4) uint8), through libktx."""
-    pyktx = needs_pyktx()
-    tex = pyktx.KtxTexture2.create_from_named_file(str(path))
-    facts = (tex.num_levels, tex.oetf, tex.supercompression_scheme, tex.kv_data.copy())
-    assert tex.needs_transcoding
-    tex.transcode_basis(pyktx.KtxTranscodeFmt.RGBA32)
-    w, h = max(1, tex.base_width >> level), max(1, tex.base_height >> level)
-    start = tex.image_offset(level, 0, 0)
-    px = np.frombuffer(tex.data()[start:start + tex.image_size(level)], np.uint8).reshape(h, w, 4)
-    return (*facts, px)
+    """(levels, DFD transfer function, supercompression scheme, key/values, level ``level`` as (H, W, 4)
+    uint8), the texels through Basis Universal's transcoder (what a glTF loader runs)."""
+    data = Path(path).read_bytes()
+    facts, levels = ktx2_basis.read_back(data)
+    assert facts["uastc"] and data[:12] == ktx2_basis.KTX2_ID
+    scheme = int.from_bytes(data[44:48], "little")
+    return facts["levels"], facts["transfer"], scheme, ktx2_basis.key_values(data), levels[level]
 
 
 def png(path) -> np.ndarray:
@@ -81,12 +100,16 @@ def test_what_a_ktx2_cannot_hold_is_a_usage_error(asked, words):
     ["-o", "{dir}/a.ktx2"],
     ["-o", "{dir}/{{material}}_{{map}}.ktx2", "--map", "albedo", "--gltf", "{dir}/{{material}}.gltf"],
 ])
-def test_without_pyktx_the_error_names_the_extra_and_nothing_is_written(tmp_path, monkeypatch, args):
-    monkeypatch.setitem(sys.modules, "pyktx", None)          # what an environment without it imports
-    r = matc("bake", MARBLE, "--size", "8", *(a.format(dir=tmp_path) for a in args), text=True)
+def test_without_an_encoder_the_error_names_both_ways_and_nothing_is_written(tmp_path, monkeypatch, args):
+    without_pyktx(monkeypatch)
+    monkeypatch.setenv(ktx2_basis.ENV, str(tmp_path / "nowhere"))     # set and wrong: matc looks nowhere else
+    out = tmp_path / "out"
+    out.mkdir()
+    r = matc("bake", MARBLE, "--size", "8", *(a.format(dir=out) for a in args), text=True)
     assert r.returncode == 2 and "E901" in r.output and "pip install 'matc[ktx]'" in r.output, r.output
+    assert "npm install -g @loaders.gl/textures@4.5.4" in r.output and "nowhere holds no" in r.output, r.output
     assert "Traceback" not in r.output and "internal error" not in r.output
-    assert os.listdir(tmp_path) == []
+    assert os.listdir(out) == []
 
 
 def test_a_size_basis_cannot_hold_is_refused_before_baking(tmp_path):
@@ -102,29 +125,30 @@ def test_materialx_refuses_ktx2_maps(tmp_path):
     assert os.listdir(tmp_path) == []
 
 
-# --------------------------------------------------------------------------- with libktx
+# --------------------------------------------------------------------------- with an encoder
 
 
 @pytest.mark.ktx
-def test_maps_read_back_with_libktx_within_uastc_error_of_the_png(tmp_path):
-    needs_pyktx()
+def test_maps_read_back_within_uastc_error_of_the_png(tmp_path):
+    needs_encoder()
     bake_set(tmp_path, "ktx2", "albedo", "normal", "height")
     bake_set(tmp_path, "png", "albedo", "normal", "height", extra=("--bits", "8"))
     levels = int(np.log2(SIZE)) + 1
     for name, oetf in (("albedo", 2), ("normal", 1), ("height", 1)):     # KHR_DF_TRANSFER_SRGB, _LINEAR
         count, transfer, scheme, kv, px = decoded(tmp_path / f"marble_{name}.ktx2")
-        assert (count, transfer, int(scheme)) == (levels, oetf, 0), name      # Zstd is inflated on load
+        assert (count, transfer, scheme) == (levels, oetf, 2), name           # Zstandard
         assert kv["KTXorientation"] == b"rd\0" and kv["matc:map"] == f"{name}\0".encode()
+        assert list(kv) == sorted(kv, key=str.encode)                   # KTX 2.0's order of the pairs
         assert kv["matc:material"] == b"marble\0" and kv["KTXwriter"].startswith(b"matc ")
         assert px.shape == (SIZE, SIZE, 4) and (px[..., 3] == 255).all()
         within_uastc_error(px, png(tmp_path / f"marble_{name}.png"))
     raw = (tmp_path / "marble_normal.ktx2").read_bytes()
-    assert raw[:12] == b"\xabKTX 20\xbb\r\n\x1a\n" and int.from_bytes(raw[44:48], "little") == 2    # Zstandard
+    assert int.from_bytes(raw[12:16], "little") == 0        # VK_FORMAT_UNDEFINED: UASTC's, the DFD says the rest
 
 
 @pytest.mark.ktx
 def test_each_level_is_the_box_mean_of_the_one_above_in_linear_light(tmp_path):
-    needs_pyktx()
+    needs_encoder()
     from matc.srgb import srgb_decode_array, srgb_encode
     bake_set(tmp_path, "ktx2", "albedo")
     bake_set(tmp_path, "png", "albedo")
@@ -138,7 +162,7 @@ def test_each_level_is_the_box_mean_of_the_one_above_in_linear_light(tmp_path):
 
 @pytest.mark.ktx
 def test_a_ktx2_is_deterministic(tmp_path):
-    needs_pyktx()
+    needs_encoder()
     for d in ("a", "b"):
         (tmp_path / d).mkdir()
         bake_set(tmp_path / d, "ktx2", "albedo")
@@ -147,20 +171,26 @@ def test_a_ktx2_is_deterministic(tmp_path):
 
 @pytest.mark.ktx
 def test_a_failed_encode_leaves_no_file_and_names_the_output(tmp_path, monkeypatch):
-    pyktx = needs_pyktx()
-
-    def fail(self, params):
-        raise pyktx.KtxError("ktxTexture2_CompressBasisEx", pyktx.KtxErrorCode.OUT_OF_MEMORY)
-    monkeypatch.setattr(pyktx.KtxTexture2, "compress_basis", fail)
-    out = tmp_path / "a.ktx2"
-    r = matc("bake", MARBLE, "--size", "8", "-o", str(out), text=True)
-    assert r.returncode == 2 and "E900" in r.output and "a.ktx2" in r.output and "libktx" in r.output, r.output
-    assert os.listdir(tmp_path) == []                   # nor a temporary file
+    """Basis Universal's encoder whose WebAssembly is cut short: node fails, and the bake says so."""
+    needs_encoder()
+    without_pyktx(monkeypatch)
+    libs = tmp_path / "libs"
+    libs.mkdir()
+    real = ktx2_basis.find()[1]
+    for name in ktx2_basis.FILES:
+        data = (real / name).read_bytes()
+        (libs / name).write_bytes(data[:1000] if name == "basis_encoder.wasm" else data)
+    monkeypatch.setenv(ktx2_basis.ENV, str(libs))
+    (tmp_path / "out").mkdir()
+    r = matc("bake", MARBLE, "--size", "8", "-o", str(tmp_path / "out" / "a.ktx2"), text=True)
+    assert r.returncode == 2 and "E900" in r.output and "a.ktx2" in r.output and "Basis Universal" in r.output, \
+        r.output
+    assert os.listdir(tmp_path / "out") == []               # nor a temporary file
 
 
 @pytest.mark.ktx
 def test_an_output_that_is_an_input_is_refused(tmp_path):
-    needs_pyktx()
+    needs_encoder()
     src = tmp_path / "m.ktx2"
     src.write_text(Path(MARBLE).read_text())
     r = matc("bake", str(src), "--input-format", "mat", "--size", "8", "-o", str(src), text=True)
@@ -169,7 +199,7 @@ def test_an_output_that_is_an_input_is_refused(tmp_path):
 
 
 def _basisu_package(tmp_path, suffix):
-    needs_pyktx()
+    needs_encoder()
     bake_set(tmp_path, "ktx2", "albedo", "normal", extra=("--gltf", str(tmp_path / f"{{material}}{suffix}")))
     return tmp_path / f"marble{suffix}"
 
@@ -213,7 +243,7 @@ def test_khronos_validator_finds_no_error_and_only_its_missing_basisu_support(tm
 
 @pytest.mark.ktx
 def test_a_build_manifest_bakes_ktx2_targets_and_packages(tmp_path):
-    needs_pyktx()
+    needs_encoder()
     (tmp_path / "m").mkdir()
     (tmp_path / "m" / "marble.mat").write_text(Path(MARBLE).read_text())
     (tmp_path / "pkg").mkdir()
@@ -234,12 +264,13 @@ def test_a_build_manifest_bakes_ktx2_targets_and_packages(tmp_path):
 def test_a_set_whose_bake_fails_encodes_nothing_and_keeps_its_error(tmp_path, monkeypatch):
     """A failed set discards its .ktx2 writers without encoding what they hold (an encode
     would take the time of a whole texture, and its own error would hide the bake's)."""
-    pyktx = needs_pyktx()
+    needs_encoder()
+    without_pyktx(monkeypatch)
     import matc
     from matc.diagnostics import diag
     from matc.run import set_baker
     encoded = []
-    monkeypatch.setattr(pyktx.KtxTexture2, "compress_basis", lambda self, params: encoded.append(params))
+    monkeypatch.setattr(ktx2_basis, "encode", lambda *args: encoded.append(args))
     real = set_baker.set_bands
 
     def one_band_then_fail(*args, **kwargs):
@@ -256,7 +287,7 @@ def test_a_set_whose_bake_fails_encodes_nothing_and_keeps_its_error(tmp_path, mo
 def test_a_base_maps_opacity_alpha_stays_linear_down_its_levels(tmp_path):
     """unity-urp's BaseMap of a material that transmits: RGB sRGB, A the opacity, linear in every level (the
     levels are made in linear light: decoding the alpha as sRGB darkened it level by level)."""
-    needs_pyktx()
+    needs_encoder()
     src = tmp_path / "glaze.mat"
     src.write_text("material glaze { output color(front: rgb(0.6, 0.6, 0.6) * light() * 0.75 "
                    "+ transparency(ior: 1.5) * 0.25) }\n")

@@ -38,7 +38,8 @@ def map_role(name: str) -> str:
     return MAP_ROLES.get(name, "color")
 
 #: extension -> file kind; ".tx" is OpenImageIO's tiled, mip-mapped TIFF texture; ".ktx2" a KTX 2.0
-#: texture in Basis Universal, written through libktx (matc.imageio.ktx2; the optional extra matc[ktx]).
+#: texture in Basis Universal, written through libktx (the optional extra matc[ktx]) or Basis Universal's own
+#: encoder under Node.js (matc.imageio.ktx2, ktx2_basis).
 KINDS = {".exr": "exr", ".png": "png", ".tif": "tiff", ".tiff": "tiff", ".tx": "tx", ".ktx2": "ktx2"}
 
 #: What each kind may hold: bit depths of integer pixels, float pixel types,
@@ -129,7 +130,8 @@ def choose_encoding(kind: str, role: str, *, bits: Optional[int] = None, pixel_t
     asked (None: the kind's default).  A request the kind cannot honour, or
     two that contradict each other, is E901 (a usage error), never ignored;
     so is a .ktx2 of a (width, height) ``size`` Basis cannot hold, or without
-    pyktx (the one place both are asked, for every bake, before any pixel)."""
+    an encoder (pyktx or Basis Universal's own: the one place both are asked,
+    for every bake, before any pixel)."""
     if role not in ROLES:
         raise ValueError(f"role must be one of {ROLES}, not {role!r}")
     bad = _choice("--bits", bits, BITS[kind], kind) + _choice("--pixel-type", pixel_type, PIXEL_TYPES[kind], kind)
@@ -140,10 +142,10 @@ def choose_encoding(kind: str, role: str, *, bits: Optional[int] = None, pixel_t
     if mipmap and kind not in MIPMAPPED and kind != "ktx2":       # a .ktx2 always holds its mip chain
         bad.append(f"--mipmap does not apply to .{kind} files (it writes .exr or .tx)")
     if kind == "ktx2":
-        from matc.imageio.ktx2 import require_pyktx, size_problems
+        from matc.imageio.ktx2 import require_encoder, size_problems
         bad += size_problems(*size) if size is not None else []
         if not bad:
-            require_pyktx()
+            require_encoder(size)
     if bad:
         raise MatcError([diag("E901", m) for m in bad])
     chosen = pixel_type or (f"uint{bits}" if bits else DEFAULT_PIXEL_TYPE[kind])

@@ -51,16 +51,29 @@ BLOCK = 4
 STRIP_TEXELS = 1 << 20                  # texels of the base decoded to floats at a time
 
 
-def require_pyktx():
-    """The pyktx module; E901 (exit 2) naming the extra where it is missing
-    or cannot load libktx, before anything is baked."""
+def require_encoder(size: Optional[tuple] = None):
+    """The pyktx module, or None where the encoder is Basis Universal's own
+    (matc.imageio.ktx2_basis); E901 (exit 2) naming both ways to install one
+    where neither is there, or where the one there cannot take a level of
+    ``size`` (width, height), before anything is baked."""
     try:
         import pyktx
         return pyktx
     except (ImportError, OSError) as e:
-        raise MatcError([diag("E901", f".ktx2 textures are written with libktx's Python binding, pyktx, which "
-                                      f"is not installed or cannot load libktx ({e}): {EXTRA} (pyktx builds "
-                                      "against an installed libktx, KTX-Software 4.3 or later)")]) from None
+        no_pyktx = e
+    from matc.imageio import ktx2_basis
+    node, why = ktx2_basis.find()
+    if node is None:
+        raise MatcError([diag("E901", f".ktx2 textures are written with libktx's Python binding, pyktx, which is not "
+                                      f"installed or cannot load libktx ({no_pyktx}): {EXTRA} (pyktx builds against "
+                                      f"an installed libktx, KTX-Software 4.3 or later); or with Basis Universal's "
+                                      f"own encoder under Node.js, which cannot be run either ({why}): "
+                                      f"{ktx2_basis.INSTALL}, or set {ktx2_basis.ENV} to its folder")]) from None
+    if size is not None and size[0] * size[1] > ktx2_basis.MAX_TEXELS:
+        raise MatcError([diag("E901", f"Basis Universal's WebAssembly encoder ({ktx2_basis.PACKAGE}) takes at most "
+                                      f"{ktx2_basis.MAX_TEXELS:,} texels a level: {size[0]}x{size[1]} is more "
+                                      f"(pyktx, {EXTRA}, has no such limit)")])
+    return None
 
 
 def size_problems(width: int, height: int) -> list:
@@ -93,7 +106,7 @@ class Ktx2Writer:
 
     def __init__(self, tmp: str, path: str, encoding, channels: tuple, width: int, height: int, meta: dict,
                  encode: Callable[[np.ndarray], np.ndarray]):
-        self.pyktx = require_pyktx()
+        self.pyktx = require_encoder((width, height))
         self.tmp, self.path, self.encoding, self.encode = tmp, path, encoding, encode
         self.width, self.height, self.meta = width, height, meta
         self.base: Optional[np.ndarray] = np.zeros((height, width, len(channels)), np.uint8)
@@ -146,6 +159,12 @@ class Ktx2Writer:
     def close(self) -> None:
         if self.base is None:       # abandoned: the file is being discarded
             return
+        try:
+            self._encode_pyktx() if self.pyktx is not None else self._encode_basis()
+        finally:
+            self.base = None
+
+    def _encode_pyktx(self) -> None:
         k = self.pyktx
         try:
             tex = self._texture(self.levels())
@@ -155,8 +174,20 @@ class Ktx2Writer:
             tex.write_to_named_file(self.tmp)
         except k.KtxError as e:
             raise write_error(self.path, f"libktx: {e}") from None
-        finally:
-            self.base = None
+
+    def _encode_basis(self) -> None:
+        from matc.imageio import ktx2_basis
+        pairs = {"KTXorientation": "rd", **{str(k): str(v) for k, v in self.meta.items()}}
+        try:
+            data = ktx2_basis.encode(self.levels(), self.encoding.srgb, pairs, f"matc {__version__}; "
+                                     f"Basis Universal ({ktx2_basis.PACKAGE})", UASTC_LEVEL)
+        except RuntimeError as e:
+            raise write_error(self.path, str(e)) from None
+        try:
+            with open(self.tmp, "wb") as f:
+                f.write(data)
+        except OSError as e:
+            raise write_error(self.path, e.strerror or str(e)) from None
 
     def abandon(self) -> None:
         self.base = None
