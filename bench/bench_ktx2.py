@@ -2,16 +2,20 @@
 
     python bench/bench_ktx2.py [--size 256] [--materials marble brick wood terrain] [--levels 1 2]
 
-Needs pyktx (pip install 'matc[ktx]').  For each material it bakes the albedo and normal maps
-to 8-bit PNG, then encodes each with libktx as ETC1S (libktx's default quality 128, effort 2)
-and as UASTC at each --levels (then Zstandard 10, as matc writes them), decodes the result with
-libktx and prints: the file's bytes, the largest texel error (of 255), PSNR (dB) against the PNG,
-and the encoder's CPU seconds.  Then a whole ``matc bake --map albedo`` to .ktx2 against the same
-bake to .png (CPU seconds, in this process).  Prints numbers; asserts nothing.
+Needs an encoder matc writes .ktx2 with: pyktx (pip install 'matc[ktx]'), else Basis Universal's
+own under node (npm @loaders.gl/textures, matc.imageio.ktx2_basis); it says which.  For each material
+it bakes the albedo and normal maps to 8-bit PNG, then encodes each as ETC1S (libktx's default quality
+128, effort 2) and as UASTC at each --levels (then Zstandard, as matc writes them: level 10 through
+libktx, Basis Universal's 6 through node), decodes the result with the same library and prints: the
+file's bytes, the largest texel error (of 255), PSNR (dB) against the PNG, and the encoder's CPU
+seconds (node's own, from /proc, where it encodes; its wall seconds where there is no /proc).  Then a
+whole ``matc bake --map albedo`` to .ktx2 against the same bake to .png (seconds; CPU in this process,
+which leaves node's out).  Prints numbers; asserts nothing.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -29,7 +33,14 @@ STDLIB = ROOT / "matc" / "data" / "stdlib_materials"
 
 def encode(pyktx, px: np.ndarray, srgb: bool, uastc_level):
     """(bytes, largest error, PSNR, CPU seconds) of ``px`` (H, W, 3 uint8) through one codec
-    (``uastc_level`` None: ETC1S)."""
+    (``uastc_level`` None: ETC1S); pyktx None: through Basis Universal under node."""
+    got, size, cpu = (_through_libktx if pyktx else _through_node)(pyktx, px, srgb, uastc_level)
+    diff = got[..., :3].astype(int) - px.astype(int)
+    rmse = max(float(np.sqrt((diff ** 2).mean())), 1e-9)
+    return size, int(np.abs(diff).max()), 20 * np.log10(255 / rmse), cpu
+
+
+def _through_libktx(pyktx, px, srgb, uastc_level):
     h, w, _ = px.shape
     fmt = pyktx.VkFormat.VK_FORMAT_R8G8B8_SRGB if srgb else pyktx.VkFormat.VK_FORMAT_R8G8B8_UNORM
     tex = pyktx.KtxTexture2.create(pyktx.KtxTextureCreateInfo(None, w, h, 1, fmt), pyktx.KtxTextureCreateStorage.ALLOC)
@@ -48,10 +59,27 @@ def encode(pyktx, px: np.ndarray, srgb: bool, uastc_level):
         back = pyktx.KtxTexture2.create_from_named_file(path)
         back.transcode_basis(pyktx.KtxTranscodeFmt.RGBA32)
         start = back.image_offset(0, 0, 0)
-        got = np.frombuffer(back.data()[start:start + back.image_size(0)], np.uint8).reshape(h, w, 4)[..., :3]
-    diff = got.astype(int) - px.astype(int)
-    rmse = max(float(np.sqrt((diff ** 2).mean())), 1e-9)
-    return size, int(np.abs(diff).max()), 20 * np.log10(255 / rmse), cpu
+        got = np.frombuffer(back.data()[start:start + back.image_size(0)], np.uint8).reshape(h, w, 4)
+    return got, size, cpu
+
+
+def _node_cpu() -> float:
+    """The CPU seconds of this process's node (matc.imageio.ktx2_basis's server); wall time without /proc."""
+    from matc.imageio import ktx2_basis
+    stat = Path(f"/proc/{ktx2_basis._server(*ktx2_basis.find()).proc.pid}/stat")
+    if not stat.exists():
+        return time.perf_counter()
+    fields = stat.read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _through_node(_pyktx, px, srgb, uastc_level):
+    from matc.imageio import ktx2_basis
+    ktx2_basis.encode_levels([px[:4, :4]], srgb, 1)         # node started and its encoder loaded, not timed
+    t0 = _node_cpu()
+    one = ktx2_basis.encode_levels([px], srgb, uastc_level or 0, etc1s=uastc_level is None)[0]
+    cpu = _node_cpu() - t0
+    return ktx2_basis.read_back(one)[1][0], len(one), cpu
 
 
 def codecs(pyktx, work: Path, names: list, size: int, levels: list) -> None:
@@ -90,11 +118,14 @@ def main(argv=None) -> int:
     ap.add_argument("--materials", nargs="*", default=["marble", "brick", "wood", "terrain"])
     ap.add_argument("--levels", nargs="*", type=int, default=[1, 2], help="UASTC levels, 0 (fastest) to 4")
     args = ap.parse_args(argv)
+    from matc.diagnostics import MatcError
+    from matc.imageio.ktx2 import require_encoder
     try:
-        import pyktx
-    except ImportError:
-        print("bench_ktx2: needs pyktx: pip install 'matc[ktx]'", file=sys.stderr)
+        pyktx = require_encoder()
+    except MatcError as e:
+        print(f"bench_ktx2: {e.diagnostics[0].message}", file=sys.stderr)
         return 2
+    print("encoder:", "libktx (pyktx)" if pyktx else "Basis Universal under node (matc.imageio.ktx2_basis)")
     with tempfile.TemporaryDirectory(prefix="matc-ktx2-") as d:
         codecs(pyktx, Path(d), args.materials, args.size, args.levels)
         whole_bake(Path(d), args.size)

@@ -48,7 +48,7 @@ class _Progress:
 @click.option("-o", "--output", "out", required=True, type=click.Path(dir_okay=False),
               help="The texture to write: .exr (half/float), .png (8/16-bit), .tif/.tiff (8/16-bit or float), "
                    ".tx (a tiled, mip-mapped texture) or .ktx2 (Basis Universal UASTC with its mip chain, for "
-                   "GPUs; needs matc[ktx]); with --map a pattern of {material} and {map} "
+                   "GPUs; needs matc[ktx] or node with npm's @loaders.gl/textures); with --map a pattern of {material} and {map} "
                    "(out/{material}_{map}.png).")
 @click.option("-m", "--material", "materials", multiple=True,
               help="Which material of FILE (needed when it has several; with --map repeatable, and every "

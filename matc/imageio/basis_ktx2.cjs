@@ -7,7 +7,7 @@
 //                              little-endian length and that many bytes; each answered on stdout, in turn,
 //                              by a status byte (0 done, 1 failed), a 4-byte length and the answer (a
 //                              failure's: its message).  Ends at the end of stdin.
-//   "e", encode: a 4-byte length, that many bytes of JSON {srgb, alpha, uastcFlags, levels: [[w, h]...]},
+//   "e", encode: a 4-byte length, that many bytes of JSON {srgb, alpha, uastcFlags, etc1s, levels: [[w, h]...]},
 //                then each level's RGBA bytes, base first.  Answer: for each level a 4-byte length and
 //                a .ktx2 of that one level (matc.imageio.ktx2_basis puts them in one file).
 //   "d", decode: a .ktx2.  Answer: a 4-byte length, that many bytes of JSON {width, height, levels,
@@ -56,9 +56,15 @@ function encodeLevel(basis, rgba, w, h, req) {
     enc.setStatusOutput(false);
     enc.setDebug(false);
     enc.setCreateKTX2File(true);
-    enc.setUASTC(true);
-    enc.setPackUASTCFlags(req.uastcFlags);
-    enc.setKTX2UASTCSupercompression(true);
+    if (req.etc1s) {                          // bench/bench_ktx2.py's comparison: libktx's defaults
+      enc.setUASTC(false);
+      enc.setQualityLevel(128);
+      enc.setETC1SCompressionLevel(2);
+    } else {
+      enc.setUASTC(true);
+      enc.setPackUASTCFlags(req.uastcFlags);
+      enc.setKTX2UASTCSupercompression(true);
+    }
     enc.setSRGBOptions(req.srgb);            // perceptual error metric, and the DFD's transfer function
     enc.setMipGen(false);
     enc.setCheckForAlpha(false);

@@ -1,5 +1,8 @@
 """KTX 2.0 textures supercompressed with Basis Universal, through libktx's
-Python binding (PyPI ``pyktx``, the optional extra ``matc[ktx]``).
+Python binding (PyPI ``pyktx``, the optional extra ``matc[ktx]``) where it
+is importable, else through Binomial's own Basis Universal encoder under
+Node.js (npm ``@loaders.gl/textures``: matc.imageio.ktx2_basis, which says
+how it is found).  Where the second differs, it says so below.
 
 A .ktx2 file is what a GPU engine uploads without decoding a PNG first: the
 Basis Universal data transcodes at load time to whatever block format the
@@ -19,6 +22,19 @@ transfer function sRGB), data maps (normal, height, reflection) linear
 own, so the bytes do not depend on the number of threads (checked: the same
 file with 1 and 2); the encoder uses every core.
 
+Through node: the same codec, level and DFD (UASTC level 1, the transfer
+function sRGB for colour, linear for data; vkFormat is UNDEFINED in both,
+as KTX 2.0 requires of UASTC), but Zstandard at level 6 (the WebAssembly
+build's, which its interface does not let a caller set; on the stdlib's
+256 x 256 albedo and normal maps no larger: 2.7% smaller, all eight, than
+the zstd 1.5.4 command's -10 of the same levels), one thread (about 0.14 s
+of CPU a 256 x 256 UASTC level), at most ktx2_basis.MAX_TEXELS texels a
+level (its 32-bit memory; E901 before baking), and a one-channel map is
+stored as grey RGB (R = G = B: what a one-channel UASTC file decodes to).
+The same input gives the same bytes (checked).  On matc's maps its quality
+is libktx's: bench/bench_ktx2.py at 256 x 256 gives UASTC 1 40.7-51.3 dB on
+the albedo maps (terrain 40.7, as above), ETC1S 25.9-38.0.
+
 Every file holds the whole mip chain down to 1 x 1 (a compressed texture
 cannot be mip-mapped by the GPU at load time, and glTF's sampler asks for
 mipmaps): each level the 2 x 2 box mean of the one above, in linear light
@@ -28,10 +44,11 @@ orientation glTF's top-left texture origin reads).  The base level's sides
 must be multiples of 4 (Basis's blocks; KHR_texture_basisu requires it), which
 :func:`size_problems` says before a bake starts.  matc's attributes (what
 made the file) are KTX2 key/value pairs under their own names; KTXwriter
-names matc (libktx adds its own version).  Basis encodes whole levels, so
-a .ktx2 is held whole while it is made: the base level at 1 byte a channel,
-the levels below as floats (a third of the base's texels), and libktx's and
-the encoder's own copies.
+names matc (libktx adds its own version; through node, "Basis Universal
+(@loaders.gl/textures)").  Basis encodes whole levels, so a .ktx2 is held
+whole while it is made: the base level at 1 byte a channel, the levels below
+as floats (a third of the base's texels), and libktx's and the encoder's own
+copies (through node: the levels' RGBA bytes, sent down a pipe, and node's).
 """
 from __future__ import annotations
 

@@ -231,19 +231,25 @@ def key_values(data: bytes) -> dict:
     return out
 
 
-def encode(levels: list, srgb: bool, pairs: dict, writer: str, uastc_flags: int) -> bytes:
-    """The .ktx2 of ``levels`` (8-bit, base first): UASTC with ``uastc_flags``,
-    Zstandard, the DFD's transfer function sRGB or linear, ``key_values``
-    ``pairs`` (str -> str) and KTXwriter ``writer``.  RuntimeError where it fails."""
+def encode_levels(levels: list, srgb: bool, uastc_flags: int, etc1s: bool = False) -> list:
+    """A one-level .ktx2 of each of ``levels`` (8-bit (H, W, C), base first):
+    UASTC with ``uastc_flags`` then Zstandard (``etc1s``: ETC1S, BasisLZ, as
+    libktx's defaults, for bench/bench_ktx2.py), the DFD's transfer function
+    sRGB or linear.  RuntimeError where it fails."""
     node, libs = find()
     if node is None:
         raise RuntimeError(libs)
     alpha = levels[0].shape[2] in (2, 4)
-    head = json.dumps({"srgb": srgb, "alpha": alpha, "uastcFlags": uastc_flags,
+    head = json.dumps({"srgb": srgb, "alpha": alpha, "uastcFlags": uastc_flags, "etc1s": etc1s,
                        "levels": [[lv.shape[1], lv.shape[0]] for lv in levels]}).encode()
-    out = _run(node, libs, "e", b"".join([struct.pack("<I", len(head)), head,
-                                               *(rgba(lv).tobytes() for lv in levels)]))
-    return container(_split(out), {**pairs, "KTXwriter": writer})
+    return _split(_run(node, libs, "e", b"".join([struct.pack("<I", len(head)), head,
+                                                  *(rgba(lv).tobytes() for lv in levels)])))
+
+
+def encode(levels: list, srgb: bool, pairs: dict, writer: str, uastc_flags: int) -> bytes:
+    """The .ktx2 of ``levels`` (encode_levels' UASTC, in one container) with
+    ``pairs`` (str -> str) and KTXwriter ``writer``.  RuntimeError where it fails."""
+    return container(encode_levels(levels, srgb, uastc_flags), {**pairs, "KTXwriter": writer})
 
 
 def read_back(data: bytes) -> tuple:
