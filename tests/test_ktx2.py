@@ -118,6 +118,22 @@ def test_a_size_basis_cannot_hold_is_refused_before_baking(tmp_path):
     assert os.listdir(tmp_path) == []
 
 
+def test_a_level_larger_than_the_webassembly_encoder_takes_is_refused_before_baking(tmp_path, monkeypatch):
+    needs_encoder()
+    without_pyktx(monkeypatch)
+    r = matc("bake", MARBLE, "--size", "3548x3548", "-o", str(tmp_path / "a.ktx2"), text=True)
+    assert r.returncode == 2 and "E901" in r.output and "12,582,912 texels a level" in r.output, r.output
+    assert "pip install 'matc[ktx]'" in r.output and os.listdir(tmp_path) == []
+
+
+def test_basis_dir_may_name_the_package_or_its_libs(monkeypatch):
+    needs_encoder()
+    libs = ktx2_basis.find()[1]
+    for named in (libs, libs.parent.parent):
+        monkeypatch.setenv(ktx2_basis.ENV, str(named))
+        assert ktx2_basis.find()[1] == libs
+
+
 def test_materialx_refuses_ktx2_maps(tmp_path):
     r = matc("bake", MARBLE, "--size", "8", "-o", str(tmp_path / "{material}_{map}.ktx2"), "--map", "albedo",
              "--mtlx", str(tmp_path / "m.mtlx"), text=True)
@@ -142,6 +158,8 @@ def test_maps_read_back_within_uastc_error_of_the_png(tmp_path):
         assert kv["matc:material"] == b"marble\0" and kv["KTXwriter"].startswith(b"matc ")
         assert px.shape == (SIZE, SIZE, 4) and (px[..., 3] == 255).all()
         within_uastc_error(px, png(tmp_path / f"marble_{name}.png"))
+    assert (px[..., 0] == px[..., 1]).all() and (px[..., 0] == px[..., 2]).all()      # the height: grey
+    assert len(kv["matc:settings"]) > 255        # a pair longer than ktx-parse 0.7.1 writes (ktx2_basis)
     raw = (tmp_path / "marble_normal.ktx2").read_bytes()
     assert int.from_bytes(raw[12:16], "little") == 0        # VK_FORMAT_UNDEFINED: UASTC's, the DFD says the rest
 
@@ -242,6 +260,7 @@ def test_khronos_validator_finds_no_error_and_only_its_missing_basisu_support(tm
 
 
 @pytest.mark.ktx
+@pytest.mark.slow
 def test_a_build_manifest_bakes_ktx2_targets_and_packages(tmp_path):
     needs_encoder()
     (tmp_path / "m").mkdir()
