@@ -207,6 +207,24 @@ def test_a_failed_encode_leaves_no_file_and_names_the_output(tmp_path, monkeypat
 
 
 @pytest.mark.ktx
+def test_a_node_that_ends_mid_request_is_an_error_naming_the_output(tmp_path, monkeypatch):
+    """The encoder's script ends node before it answers: the bake fails with node's last words, and the
+    next bake starts a node of its own."""
+    needs_encoder()
+    without_pyktx(monkeypatch)
+    libs = tmp_path / "libs"
+    libs.mkdir()
+    for name in ktx2_basis.FILES:
+        (libs / name).write_text('process.stderr.write("gone\\n"); process.exit(7);\n')
+    monkeypatch.setenv(ktx2_basis.ENV, str(libs))
+    (tmp_path / "out").mkdir()
+    for _ in range(2):
+        r = matc("bake", MARBLE, "--size", "8", "-o", str(tmp_path / "out" / "a.ktx2"), text=True)
+        assert r.returncode == 2 and "E900" in r.output and "under node ended: gone" in r.output, r.output
+    assert os.listdir(tmp_path / "out") == []
+
+
+@pytest.mark.ktx
 def test_an_output_that_is_an_input_is_refused(tmp_path):
     needs_encoder()
     src = tmp_path / "m.ktx2"

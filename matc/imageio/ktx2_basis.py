@@ -118,22 +118,25 @@ class _Server:
                 answer = self.proc.stdout.read(n)
             except OSError:
                 status, answer = 2, b""
+            except BaseException:               # a signal mid-request: what node answers later is no one's
+                self.close(kill=True)
+                raise
         if status == 0 and len(answer) == n:
             return answer
         if status == 1:
             raise RuntimeError(f"Basis Universal ({PACKAGE}): {answer.decode('utf-8', 'replace')}")
-        self.close()
         self.err.seek(0)
         said = self.err.read().decode("utf-8", "replace").strip().splitlines()
+        self.close()
         raise RuntimeError(f"Basis Universal ({PACKAGE}) under node ended: {said[-1] if said else 'no message'}")
 
-    def close(self) -> None:
+    def close(self, kill: bool = False) -> None:
         if _SERVERS.get(self.key) is self:
             del _SERVERS[self.key]
         with contextlib.suppress(OSError):
             self.proc.stdin.close()
         with contextlib.suppress(subprocess.TimeoutExpired):
-            self.proc.wait(timeout=30)          # it ends at the end of its input
+            self.proc.wait(timeout=0 if kill else 30)          # it ends at the end of its input
         if self.proc.poll() is None:
             self.proc.kill()
             self.proc.wait()
