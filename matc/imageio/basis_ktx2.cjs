@@ -122,13 +122,21 @@ async function decode(libs, input) {
 
 async function serve(libs) {
   const modes = { e: encode, d: decode };
-  let pending = Buffer.alloc(0), busy = Promise.resolve();
+  let chunks = [], have = 0, busy = Promise.resolve();
   process.stdin.on('data', (chunk) => {
-    pending = pending.length ? Buffer.concat([pending, chunk]) : chunk;
-    while (pending.length >= 5 && pending.length >= 5 + pending.readUInt32LE(1)) {
-      const mode = String.fromCharCode(pending[0]), n = pending.readUInt32LE(1);
-      const body = Buffer.from(pending.subarray(5, 5 + n));
-      pending = pending.subarray(5 + n);
+    // The chunks are joined once a request is whole (joining at every chunk copied a 2048² request
+    // hundreds of times).
+    chunks.push(chunk);
+    have += chunk.length;
+    for (;;) {
+      if (have < 5) return;
+      if (chunks[0].length < 5) chunks = [Buffer.concat(chunks)];
+      const n = chunks[0].readUInt32LE(1);
+      if (have < 5 + n) return;
+      const all = chunks.length === 1 ? chunks[0] : Buffer.concat(chunks);
+      const mode = String.fromCharCode(all[0]), body = all.subarray(5, 5 + n), rest = all.subarray(5 + n);
+      chunks = rest.length ? [rest] : [];
+      have = rest.length;
       busy = busy.then(() => modes[mode](libs, body))
         .then((answer) => framed(0, answer), (e) => framed(1, Buffer.from(String(e && e.message ? e.message : e))))
         .then((out) => new Promise((resolve) => process.stdout.write(out, resolve)));
