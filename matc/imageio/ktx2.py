@@ -28,9 +28,10 @@ as KTX 2.0 requires of UASTC), but Zstandard at level 6 (the WebAssembly
 build's, which its interface does not let a caller set; on the stdlib's
 256 x 256 albedo and normal maps no larger: 2.7% smaller, all eight, than
 the zstd 1.5.4 command's -10 of the same levels), one thread (about 0.14 s
-of CPU a 256 x 256 UASTC level), at most ktx2_basis.MAX_TEXELS texels a
-level (its 32-bit memory; E901 before baking), and a one-channel map is
-stored as grey RGB (R = G = B: what a one-channel UASTC file decodes to).
+of node's CPU a 256 x 256 UASTC level, 7.7 s a 2048 x 2048 one), at most
+ktx2_basis.MAX_TEXELS texels a level (its 32-bit memory; E901 before
+baking), and a one-channel map is stored as grey RGB (R = G = B: what a
+one-channel UASTC file decodes to).
 The same input gives the same bytes (checked).  On matc's maps its quality
 is libktx's: bench/bench_ktx2.py at 256 x 256 gives UASTC 1 40.7-51.3 dB on
 the albedo maps (terrain 40.7, as above), ETC1S 25.9-38.0.
