@@ -134,6 +134,25 @@ def test_basis_dir_may_name_the_package_or_its_libs(monkeypatch):
         assert ktx2_basis.find()[1] == libs
 
 
+@pytest.mark.skipif(sys.platform == "win32", reason="npm's global folder is PREFIX/lib/node_modules on POSIX only")
+def test_unset_basis_dir_finds_the_package_in_npms_global_folder(tmp_path, monkeypatch):
+    needs_encoder()
+    if shutil.which("npm") is None:
+        pytest.skip("npm is not installed")
+    package = ktx2_basis.find()[1].parent.parent
+    (tmp_path / "lib" / "node_modules" / "@loaders.gl").mkdir(parents=True)
+    (tmp_path / "lib" / "node_modules" / "@loaders.gl" / "textures").symlink_to(package)
+    monkeypatch.delenv(ktx2_basis.ENV)
+    monkeypatch.setenv("npm_config_prefix", str(tmp_path))          # npm root -g answers PREFIX/lib/node_modules
+    ktx2_basis._global_root.cache_clear(), ktx2_basis._find.cache_clear()
+    try:
+        libs = ktx2_basis.find()[1]
+        assert (libs / "basis_encoder.wasm").samefile(package / "dist" / "libs" / "basis_encoder.wasm")
+        assert str(libs).startswith(str(tmp_path))
+    finally:
+        ktx2_basis._global_root.cache_clear(), ktx2_basis._find.cache_clear()
+
+
 def test_materialx_refuses_ktx2_maps(tmp_path):
     r = matc("bake", MARBLE, "--size", "8", "-o", str(tmp_path / "{material}_{map}.ktx2"), "--map", "albedo",
              "--mtlx", str(tmp_path / "m.mtlx"), text=True)

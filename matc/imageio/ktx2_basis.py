@@ -79,7 +79,7 @@ def _find(named: Optional[str]) -> tuple:
     if node is None:
         return None, "node (Node.js) is not on PATH"
     if named:
-        libs = _libs_in(Path(named))
+        libs = _libs_in(Path(named).absolute())            # node may be started from another directory
         return (node, libs) if libs else (None, f"{ENV}={named} holds no {PACKAGE} (dist/libs/{FILES[0]} ...)")
     root = _global_root()
     libs = _libs_in(root / PACKAGE) if root else None
