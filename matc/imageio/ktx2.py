@@ -16,9 +16,10 @@ wood and terrain: ETC1S 26-38 dB PSNR with texels off by up to 129 of 255,
 UASTC 41-52 dB, up to 40) at 5-6 times ETC1S's bytes.  UASTC level 1
 ("faster") is as good as libktx's default level 2 on those maps (40.7
 against 40.9 dB on terrain) in a fifth of the time.  Colour maps (albedo,
-color, emission, any label) are sRGB-encoded (vkFormat R8G8B8_SRGB: the
-transfer function sRGB), data maps (normal, height, reflection) linear
-(UNORM); a one-channel map is R8.  UASTC encodes each 4 x 4 block on its
+color, emission, any label) are sRGB-encoded (handed to libktx as vkFormat
+R8G8B8_SRGB: the DFD's transfer function sRGB; the file's vkFormat is
+UNDEFINED, as KTX 2.0 has it for UASTC), data maps (normal, height,
+reflection) linear (UNORM); a one-channel map is R8.  UASTC encodes each 4 x 4 block on its
 own, so the bytes do not depend on the number of threads (checked: the same
 file with 1 and 2); the encoder uses every core.
 
