@@ -10,9 +10,11 @@ folder or the dist/libs inside it; set and wrong is an error, not a reason to
 look elsewhere), then the package in npm's global folder (``npm install -g
 @loaders.gl/textures@4.5.4``; ``npm root -g`` says where that is).
 
-The pixels and the file go through pipes: node reads the levels on its
-standard input and answers the .ktx2 on its standard output, which the
-writer puts in the output's temporary file (matc.system.atomic renames it);
+One node serves a process (:class:`_Server`: started at its first .ktx2,
+ended at its exit), so Basis Universal's tables are made once a run.  The
+pixels and the file go through pipes: node reads the levels on its standard
+input and answers the encoded levels on its standard output; the writer puts
+the file in the output's temporary file (matc.system.atomic renames it).
 node opens nothing but the package's scripts and wasm, writes no file, and a
 failure leaves nothing.  The encoder's JavaScript interface takes neither
 mip levels nor key/value pairs: each of matc's levels is encoded on its own
