@@ -1,5 +1,8 @@
 """KTX 2.0 textures supercompressed with Basis Universal, through libktx's
-Python binding (PyPI ``pyktx``, the optional extra ``matc[ktx]``).
+Python binding (PyPI ``pyktx``, the optional extra ``matc[ktx]``) where it
+is importable, else through Binomial's own Basis Universal encoder under
+Node.js (npm ``@loaders.gl/textures``: matc.imageio.ktx2_basis, which says
+how it is found).  Where the second differs, it says so below.
 
 A .ktx2 file is what a GPU engine uploads without decoding a PNG first: the
 Basis Universal data transcodes at load time to whatever block format the
@@ -13,11 +16,26 @@ wood and terrain: ETC1S 26-38 dB PSNR with texels off by up to 129 of 255,
 UASTC 41-52 dB, up to 40) at 5-6 times ETC1S's bytes.  UASTC level 1
 ("faster") is as good as libktx's default level 2 on those maps (40.7
 against 40.9 dB on terrain) in a fifth of the time.  Colour maps (albedo,
-color, emission, any label) are sRGB-encoded (vkFormat R8G8B8_SRGB: the
-transfer function sRGB), data maps (normal, height, reflection) linear
-(UNORM); a one-channel map is R8.  UASTC encodes each 4 x 4 block on its
+color, emission, any label) are sRGB-encoded (handed to libktx as vkFormat
+R8G8B8_SRGB: the DFD's transfer function sRGB; the file's vkFormat is
+UNDEFINED, as KTX 2.0 has it for UASTC), data maps (normal, height,
+reflection) linear (UNORM); a one-channel map is R8.  UASTC encodes each 4 x 4 block on its
 own, so the bytes do not depend on the number of threads (checked: the same
 file with 1 and 2); the encoder uses every core.
+
+Through node: the same codec, level and DFD (UASTC level 1, the transfer
+function sRGB for colour, linear for data; vkFormat is UNDEFINED in both,
+as KTX 2.0 requires of UASTC), but Zstandard at level 6 (the WebAssembly
+build's, which its interface does not let a caller set; on the stdlib's
+256 x 256 albedo and normal maps no larger: 2.7% smaller, all eight, than
+the zstd 1.5.4 command's -10 of the same levels), one thread (about 0.14 s
+of node's CPU a 256 x 256 UASTC level, 7.7 s a 2048 x 2048 one), at most
+ktx2_basis.MAX_TEXELS texels a level (its 32-bit memory; E901 before
+baking), and a one-channel map is stored as grey RGB (R = G = B: what a
+one-channel UASTC file decodes to).
+The same input gives the same bytes (checked).  On matc's maps its quality
+is libktx's: bench/bench_ktx2.py at 256 x 256 gives UASTC 1 40.7-51.3 dB on
+the albedo maps (terrain 40.7, as above), ETC1S 25.9-38.0.
 
 Every file holds the whole mip chain down to 1 x 1 (a compressed texture
 cannot be mip-mapped by the GPU at load time, and glTF's sampler asks for
@@ -28,10 +46,11 @@ orientation glTF's top-left texture origin reads).  The base level's sides
 must be multiples of 4 (Basis's blocks; KHR_texture_basisu requires it), which
 :func:`size_problems` says before a bake starts.  matc's attributes (what
 made the file) are KTX2 key/value pairs under their own names; KTXwriter
-names matc (libktx adds its own version).  Basis encodes whole levels, so
-a .ktx2 is held whole while it is made: the base level at 1 byte a channel,
-the levels below as floats (a third of the base's texels), and libktx's and
-the encoder's own copies.
+names matc (libktx adds its own version; through node, "Basis Universal
+(@loaders.gl/textures)").  Basis encodes whole levels, so a .ktx2 is held
+whole while it is made: the base level at 1 byte a channel, the levels below
+as floats (a third of the base's texels), and libktx's and the encoder's own
+copies (through node: the levels' RGBA bytes, sent down a pipe, and node's).
 """
 from __future__ import annotations
 
@@ -51,16 +70,29 @@ BLOCK = 4
 STRIP_TEXELS = 1 << 20                  # texels of the base decoded to floats at a time
 
 
-def require_pyktx():
-    """The pyktx module; E901 (exit 2) naming the extra where it is missing
-    or cannot load libktx, before anything is baked."""
+def require_encoder(size: Optional[tuple] = None):
+    """The pyktx module, or None where the encoder is Basis Universal's own
+    (matc.imageio.ktx2_basis); E901 (exit 2) naming both ways to install one
+    where neither is there, or where the one there cannot take a level of
+    ``size`` (width, height), before anything is baked."""
     try:
         import pyktx
         return pyktx
     except (ImportError, OSError) as e:
-        raise MatcError([diag("E901", f".ktx2 textures are written with libktx's Python binding, pyktx, which "
-                                      f"is not installed or cannot load libktx ({e}): {EXTRA} (pyktx builds "
-                                      "against an installed libktx, KTX-Software 4.3 or later)")]) from None
+        no_pyktx = e
+    from matc.imageio import ktx2_basis
+    node, why = ktx2_basis.find()
+    if node is None:
+        raise MatcError([diag("E901", f".ktx2 textures are written with libktx's Python binding, pyktx, which is not "
+                                      f"installed or cannot load libktx ({no_pyktx}): {EXTRA} (pyktx builds against "
+                                      f"an installed libktx, KTX-Software 4.3 or later); or with Basis Universal's "
+                                      f"own encoder under Node.js, which cannot be run either ({why}): "
+                                      f"{ktx2_basis.INSTALL}, or set {ktx2_basis.ENV} to its folder")]) from None
+    if size is not None and size[0] * size[1] > ktx2_basis.MAX_TEXELS:
+        raise MatcError([diag("E901", f"Basis Universal's WebAssembly encoder ({ktx2_basis.PACKAGE}) takes at most "
+                                      f"{ktx2_basis.MAX_TEXELS:,} texels a level: {size[0]}x{size[1]} is more "
+                                      f"(pyktx, {EXTRA}, has no such limit)")])
+    return None
 
 
 def size_problems(width: int, height: int) -> list:
@@ -93,7 +125,7 @@ class Ktx2Writer:
 
     def __init__(self, tmp: str, path: str, encoding, channels: tuple, width: int, height: int, meta: dict,
                  encode: Callable[[np.ndarray], np.ndarray]):
-        self.pyktx = require_pyktx()
+        self.pyktx = require_encoder((width, height))
         self.tmp, self.path, self.encoding, self.encode = tmp, path, encoding, encode
         self.width, self.height, self.meta = width, height, meta
         self.base: Optional[np.ndarray] = np.zeros((height, width, len(channels)), np.uint8)
@@ -146,6 +178,12 @@ class Ktx2Writer:
     def close(self) -> None:
         if self.base is None:       # abandoned: the file is being discarded
             return
+        try:
+            self._encode_pyktx() if self.pyktx is not None else self._encode_basis()
+        finally:
+            self.base = None
+
+    def _encode_pyktx(self) -> None:
         k = self.pyktx
         try:
             tex = self._texture(self.levels())
@@ -155,8 +193,20 @@ class Ktx2Writer:
             tex.write_to_named_file(self.tmp)
         except k.KtxError as e:
             raise write_error(self.path, f"libktx: {e}") from None
-        finally:
-            self.base = None
+
+    def _encode_basis(self) -> None:
+        from matc.imageio import ktx2_basis
+        pairs = {"KTXorientation": "rd", **{str(k): str(v) for k, v in self.meta.items()}}
+        try:
+            data = ktx2_basis.encode(self.levels(), self.encoding.srgb, pairs, f"matc {__version__}; "
+                                     f"Basis Universal ({ktx2_basis.PACKAGE})", UASTC_LEVEL)
+        except RuntimeError as e:
+            raise write_error(self.path, str(e)) from None
+        try:
+            with open(self.tmp, "wb") as f:
+                f.write(data)
+        except OSError as e:
+            raise write_error(self.path, e.strerror or str(e)) from None
 
     def abandon(self) -> None:
         self.base = None
