@@ -201,7 +201,7 @@ def test_vulkan_pins_what_the_wgsl_pins_and_opengl_keeps_its_text():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
+@pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB], scope="module")
 def test_every_target_for_every_stdlib_material(path):
     need("glslangValidator", "spirv-val", "spirv-cross")
     _check_every_target(_program(path), stages_back=False)
@@ -435,7 +435,7 @@ def _agree_bits(got, m, label, side, pts, ctx, what):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
+@pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB], scope="module")
 def test_spirv_on_wgpu_agrees_with_the_evaluator_for_every_stdlib_material(path, images):
     """Every stdlib material's points-form SPIR-V through wgpu, its bitmaps
     bound as sampled images, at the bake plane and the extremes, with and
@@ -496,7 +496,7 @@ def test_spirv_compute_form_on_wgpu_bakes_the_float32_evaluators_bits(name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
+@pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB], scope="module")
 def test_spirv_compute_form_on_wgpu_agrees_with_the_evaluator_for_every_stdlib_material(path, images):
     """Every stdlib material's compute-form SPIR-V through wgpu, its bitmaps
     bound as sampled images, with and without a sky and lights: the 37x23
