@@ -432,3 +432,17 @@ def test_a_spooled_height_file_is_the_height_baked_to_memory(tmp_path, height_ra
     lo, hi = float(attrs["matc:height_min"]), float(attrs["matc:height_max"])
     if height_range == "absolute":
         assert np.array_equal(normalized(px, lo, hi), baked(NOISY, ["height"], n=256, samples=1).pixels["m"]["height"])
+
+
+@pytest.mark.parametrize("values", [[0.5, -2.0, 3.0], [float("nan"), 1.0, 2.0], [float("inf"), -1.0, 0.25],
+                                    [-float("inf"), 4.0], [-0.0, 0.0, 1.0], [0.0, -0.0], [-3.0, -0.0],
+                                    [float("nan")], [float("inf"), float("nan")], []])
+def test_a_heights_finite_range_is_the_least_and_largest_of_its_finite_values(values):
+    """finite_range's two reductions where every value is finite give the masked values' least and
+    largest, the same zero among them (-0 and +0 compared by their bits), NaN and inf left out."""
+    from matc.run.set_baker import finite_range
+    h = np.array(values, dtype=np.float32).reshape(-1, 1)
+    finite = h[np.isfinite(h)]
+    want = (float(finite.min()), float(finite.max())) if finite.size else None
+    got = finite_range(np.ascontiguousarray(np.repeat(h, 3, axis=1))[:, 1:2])       # a strided view, as a band's
+    assert repr(got) == repr(want)

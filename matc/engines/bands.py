@@ -291,8 +291,10 @@ def height_of(rgb: np.ndarray) -> np.ndarray:
     with np.errstate(all="ignore"):
         total = (r + g) + b
         h = total / dt(3.0)
-        over = np.isinf(total) & np.isfinite(r) & np.isfinite(g) & np.isfinite(b)
-        if over.any():
+        inf = np.isinf(total)
+        # the channels looked at only where a sum is infinite (rare): two passes a band, not seven
+        if inf.any():
+            over = inf & np.isfinite(r) & np.isfinite(g) & np.isfinite(b)
             q = dt(0.25)
             h = np.where(over, (((r * q) + (g * q)) + (b * q)) / dt(3.0) * dt(4.0), h)
     return h

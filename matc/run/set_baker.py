@@ -58,6 +58,13 @@ def height_range(h: np.ndarray) -> tuple:
 
 def finite_range(h: np.ndarray) -> Optional[tuple]:
     """(min, max) of the finite values of ``h``; None when there is none."""
+    if h.size:
+        # NaN propagates through min and max and inf is no finite value: both finite, every value is, and
+        # they are the range, in two passes instead of a mask and a copy.  A zero is taken of the finite
+        # values as below (of -0 and +0, which a minimum returns may depend on the order it reads them).
+        lo, hi = h.min(), h.max()
+        if np.isfinite(lo) and np.isfinite(hi) and lo != 0 and hi != 0:
+            return float(lo), float(hi)
     finite = h[np.isfinite(h)]
     return (float(finite.min()), float(finite.max())) if finite.size else None
 
