@@ -161,3 +161,63 @@ def test_a_sets_height_is_encoded_on_a_writer_thread_of_its_own_with_a_serial_wr
     bake_set_plan(SetBake(plan_set(m, ("height",), "front", BakeContext()), s, MapOptions(), m.name),
                   {"height": str(alone)}, band_points=40 * 2)
     assert alone.read_bytes() == (tmp_path / "height.png").read_bytes()
+
+
+def test_a_sets_derived_and_normal_maps_are_made_on_the_writer_thread_and_are_what_arrays_hold(tmp_path,
+                                                                                              monkeypatch, material):
+    """The thread that walks the graph only walks it: a file's derived maps (their formulas) and its
+    normal's slopes are made on the writer thread that encodes them, which sees whether they are
+    constant too; baked to arrays they are made on the calling thread, the same pixels."""
+    import OpenImageIO as oiio
+    import numpy as np
+    from matc.imageio.files import to_file_values
+    from matc.run import map_bands, pbr
+    from matc.run.maps import MapOptions, plan_set
+    from matc.run.set_baker import SetBake, bake_set_plan, map_encoding
+    m = material(SOURCE.replace("output color(front: c * light(direct_and_ambient))",
+                                "output color(front: mix(c * light(direct_and_ambient), reflection(falloff: 0.3), 0.5))\n"
+                                "    output displacement(front: n * 0.02)"))
+    s = BakeSettings(width=40, height=30, engine="numpy")
+    made = []
+    real_pixels, real_normal = pbr.Derived.pixels, map_bands.normal_from_samples
+
+    def derived(self, values, shared=None):
+        made.append((self.name, threading.current_thread().name))
+        return real_pixels(self, values, shared)
+
+    def normal(*args):
+        made.append(("normal", threading.current_thread().name))
+        return real_normal(*args)
+    monkeypatch.setattr(pbr.Derived, "pixels", derived)
+    monkeypatch.setattr(map_bands, "normal_from_samples", normal)
+    maps = ("albedo", "normal", "roughness", "metallic", "orm")
+    plan = plan_set(m, maps, "front", BakeContext())
+    paths = {n: str(tmp_path / f"{n}.png") for n in maps}
+    files = bake_set_plan(SetBake(plan, s, MapOptions(), m.name), paths, band_points=40 * 2)
+    assert made and {t for _, t in made} == {"matc-write"} and {n for n, _ in made} == set(maps) - {"albedo"}
+    made.clear()
+    arrays = bake_set_plan(SetBake(plan, s, MapOptions(), m.name), band_points=40 * 2)
+    assert made and {t for _, t in made} == {threading.current_thread().name}
+    for n in maps:
+        assert files.results[n].constant == arrays.results[n].constant, n
+        got = oiio.ImageInput.open(paths[n])
+        px = got.read_image(got.spec().format)
+        got.close()
+        role = next(x.role for x in plan.maps if x.name == n)
+        assert np.array_equal(px, to_file_values(arrays.pixels[n], map_encoding(paths[n], role, s))), n
+
+
+def test_a_sets_band_pickles_as_every_map_made():
+    """A band that goes to or from a band worker (or a cluster) is pickled as a plain dict of every
+    map, the deferred ones made first."""
+    import pickle
+    import numpy as np
+    from matc.run.map_bands import Band
+    calls = []
+    band = Band(["a", "b"], {"a": np.zeros(2)}, {"b": lambda: calls.append(1) or np.ones(2)})
+    assert list(band) == ["a", "b"] and calls == []
+    back = pickle.loads(pickle.dumps(band))
+    assert type(back) is dict and list(back) == ["a", "b"] and back["b"].tolist() == [1, 1] and calls == [1]
+    assert band["b"] is band["b"] and calls == [1]      # made once
+    with pytest.raises(KeyError):
+        band["c"]

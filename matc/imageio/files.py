@@ -380,7 +380,7 @@ class BehindWriter:
                 try:
                     y0, y1, pixels = band
                     for writer, px in zip(self.writers, pixels):
-                        writer.write(y0, y1, px)
+                        writer.write(y0, y1, px() if callable(px) else px)
                 except BaseException as e:      # handed to the calling thread
                     self.error = e
 
@@ -389,7 +389,8 @@ class BehindWriter:
             raise self.error
 
     def write(self, y0: int, y1: int, *pixels: np.ndarray):
-        """Rows ``y0`` to ``y1`` of each writer's image, in the writers' order."""
+        """Rows ``y0`` to ``y1`` of each writer's image, in the writers' order: an array, or a function
+        that makes it, called on the writer thread."""
         self._raise()
         self.waiting.put((y0, y1, pixels))
 

@@ -8,9 +8,14 @@ set's material (shared subgraphs once) and box-filters each
 way: a height one channel, a derived map its formula (matc.run.pbr), and a
 normal map the pixel's mean slope of the displacement: its heights at the
 band's samples (numpy's walk's own) and one ring of samples around the band,
-central differences across each sample (:func:`normal_from_samples`).
+central differences across each sample (:func:`normal_from_samples`).  The
+derived maps and the normal are made when first read (:class:`Band`): a set's
+files read them on their writer thread.
 """
 from __future__ import annotations
+
+import functools
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -170,19 +175,46 @@ def compose_band(plan: SetPlan, settings: BakeSettings, options: MapOptions, row
     if plan.slope_root is not None:
         if heights is None:
             _, heights = _walk(plan, settings, rows, [plan.slope_root])
-        slopes = normal_from_samples(heights, settings, options)
+        slopes = functools.cache(functools.partial(normal_from_samples, heights, settings, options))
     # one sample a pixel: the walk's framed heights hold the height map's pixels, the same height_of of the
     # same values (box_filter's identity); another engine's height is its own, not numpy's
     inner = heights[1:-1, 1:-1, None] if walked and settings.samples == 1 else None
     out: dict = {}
+    later: dict = {}
     shared: dict = {}       # what the band's derived maps have in common (matc.run.pbr)
     for m in plan.maps:
         if m.kind == "normal":
-            out[m.name] = slopes
+            later[m.name] = slopes
         elif m.kind == "height":
             out[m.name] = inner if inner is not None and m.root == plan.slope_root else height_of(got[m.root])[..., None]
         elif m.kind == "derived":
-            out[m.name] = m.derive.pixels([got[r] for r in m.inputs], shared)
+            later[m.name] = functools.partial(m.derive.pixels, [got[r] for r in m.inputs], shared)
         else:
             out[m.name] = got[m.root]
-    return out
+    return Band([m.name for m in plan.maps], out, later)
+
+
+class Band(Mapping):
+    """A band's maps by name, a normal's and each derived map's made when first read: a set's files
+    read them on the thread that writes them (matc.run.set_baker), so that the thread that walks
+    the graph only walks it (bench_pbr's stone at 2048², timed band by band in one process: the
+    roughness, metallic and ORM formulas 0.10 CPU s, the normal's slopes 0.02, of a thread that takes
+    about 0.9 s to walk the set).  The maps of one band are read on one thread at a time.  Pickled (to
+    or from a band worker, a cluster), a plain dict of every map, made first."""
+
+    def __init__(self, names: list, made: dict, later: dict):
+        self.names, self.made, self.later = names, made, later
+
+    def __getitem__(self, name: str):
+        if name not in self.made:
+            self.made[name] = self.later.pop(name)()        # KeyError for a map the band does not have
+        return self.made[name]
+
+    def __iter__(self):
+        return iter(self.names)
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def __reduce__(self):
+        return dict, (dict(self.items()),)

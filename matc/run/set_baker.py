@@ -279,20 +279,35 @@ def _open_sinks(stack: contextlib.ExitStack, plan: SetPlan, sinks: dict, paths: 
 
 def _stream(bands, settings: BakeSettings, sinks: dict, meters: dict, writing: _Writing,
             progress: Optional[Callable[[int, int], None]]) -> None:
-    """Every band of the set into its sinks (and the seam meters), the streamed files' on the writer thread."""
+    """Every band of the set into its sinks (and the seam meters), the streamed files' on the writer
+    thread: a file no meter reads has its map read there (a derived map's formula, a normal's slopes
+    made there: map_bands.Band), and whether it is constant seen there too."""
+    behind = [name for name in writing.names if name not in meters]
     for y0, y1, band in bands:
         for name, sink in sinks.items():
+            if name in behind:
+                continue
             sink.same.add(band[name])
             if sink.whole is not None:
                 sink.whole[y0:y1] = band[name]
             elif sink.spool is not None:
                 sink.spool.write(band[name])
-        if writing.behind is not None:
-            writing.behind.write(y0, y1, *(band[name] for name in writing.names))
         for name, meter in meters.items():
             meter.add(band[name])
+        if writing.behind is not None:      # after the reads here: the writer thread has the band alone
+            writing.behind.write(y0, y1, *(_read_behind(band, name, sinks[name]) if name in behind else band[name]
+                                           for name in writing.names))
         if progress is not None:
             progress(y1, settings.height)
+
+
+def _read_behind(band, name: str, sink: _Sink) -> Callable:
+    """A map of ``band`` read on the writer thread, which also sees whether it is constant."""
+    def read():
+        px = band[name]
+        sink.same.add(px)
+        return px
+    return read
 
 
 def _finish_heights(plan: SetPlan, sinks: dict, options: MapOptions) -> None:
