@@ -146,12 +146,12 @@ def test_a_sets_height_is_encoded_on_a_writer_thread_of_its_own_with_a_serial_wr
     m = material(SOURCE.replace("light(direct_and_ambient))\n}", "light(direct_and_ambient))\n"
                                 "    output displacement(front: n * 0.02)\n}"))
     s = BakeSettings(width=40, height=30, engine="numpy")
-    real, on = ImageWriter.write, {}
+    real, on = ImageWriter.write_values, {}
 
-    def recorded(self, y0, y1, px):
+    def recorded(self, y0, y1, values):     # every file's encoding (a height's rows come converted)
         on.setdefault(os.path.basename(self.path), set()).add(threading.current_thread().name)
-        real(self, y0, y1, px)
-    monkeypatch.setattr(ImageWriter, "write", recorded)
+        real(self, y0, y1, values)
+    monkeypatch.setattr(ImageWriter, "write_values", recorded)
     paths = {n: str(tmp_path / f"{n}.png") for n in ("albedo", "height", "normal")}
     bake_set_plan(SetBake(plan_set(m, tuple(paths), "front", BakeContext()), s, MapOptions(), m.name), paths,
                   band_points=40 * 2)

@@ -320,7 +320,10 @@ class ImageWriter:
             raise write_error(path, msg.strip())
 
     def write(self, y0: int, y1: int, px: np.ndarray):
-        values = to_file_values(px, self.encoding)
+        self.write_values(y0, y1, to_file_values(px, self.encoding))
+
+    def write_values(self, y0: int, y1: int, values: np.ndarray):
+        """Rows of values as the file stores them (:func:`to_file_values`'s)."""
         if self.own_writer:
             self.out.write(y0, y1, values)
         elif not self.out.write_scanlines(y0, y1, 0, values):
@@ -350,10 +353,11 @@ class BehindWriter:
     thread of its own beside it (matc.run.set_baker).  At most ``depth`` bands wait, so memory stays bounded.  A
     writer's error is raised on the calling thread, at the next band or at finish."""
 
-    def __init__(self, *writers: ImageWriter, depth: int = 2):
+    def __init__(self, *writers: ImageWriter, depth: int = 2, converted: bool = False):
         import queue
         import threading
         self.writers = writers
+        self.converted = converted      # bands handed over as the files' values (ImageWriter.write_values)
         self.waiting = queue.Queue(maxsize=depth)
         self.error: Optional[BaseException] = None
         self.dropping = False           # abandoned: take bands off the queue, write none
@@ -380,7 +384,8 @@ class BehindWriter:
                 try:
                     y0, y1, pixels = band
                     for writer, px in zip(self.writers, pixels):
-                        writer.write(y0, y1, px() if callable(px) else px)
+                        px = px() if callable(px) else px
+                        writer.write_values(y0, y1, px) if self.converted else writer.write(y0, y1, px)
                 except BaseException as e:      # handed to the calling thread
                     self.error = e
 

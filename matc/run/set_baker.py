@@ -30,7 +30,8 @@ import numpy as np
 
 from matc.diagnostics import MatcError, diag
 from matc.engines.bands import BAND_POINTS, BakeResult, BakeSettings, StartedEngine, bake_bands, check_settings
-from matc.imageio.files import BehindWriter, Encoding, ImageWriter, choose_encoding, file_kind, metadata
+from matc.imageio.files import (BehindWriter, Encoding, ImageWriter, choose_encoding, file_kind, metadata,
+                               to_file_values)
 from matc.run.maps import MapOptions, SetPlan
 from matc.run.plan_engines import start_plan_engine
 from matc.run.seam import SeamMeter
@@ -323,9 +324,10 @@ def _finish_heights(plan: SetPlan, sinks: dict, options: MapOptions) -> None:
 
 def _write_spooled(stack: contextlib.ExitStack, sinks: dict, paths: dict, settings: BakeSettings,
                    options: MapOptions, follow_links: bool) -> None:
-    """The spooled height maps written, band by band, still before any rename: the rows read back
-    and normalised here, converted and encoded on a writer thread of their own (BehindWriter), so the
-    tail of a set, its height's PNG once the range is known, is not all on one core."""
+    """The spooled height maps written, band by band, still before any rename: the rows read back,
+    normalised and converted to the file's values here, encoded on a writer thread of their own
+    (BehindWriter), so the tail of a set, its height's PNG once the range is known, is not all on one
+    core: the encoder alone is (bench_pbr's 16-bit height at 2048²: ~0.2 CPU s, its conversion 0.02)."""
     W, H = settings.width, settings.height
     for name, sink in sinks.items():
         if sink.spool is None:
@@ -334,9 +336,10 @@ def _write_spooled(stack: contextlib.ExitStack, sinks: dict, paths: dict, settin
         step = max(1, BAND_POINTS // W)     # in bands, so the encoder's temporaries stay small
         behind = None
         try:
-            behind = BehindWriter(w)
+            behind = BehindWriter(w, converted=True)
             for y0, y1, h in sink.spool.bands(H, step):
-                behind.write(y0, y1, normalized(h, *sink.range) if options.height_range == "normalized" else h)
+                h = normalized(h, *sink.range) if options.height_range == "normalized" else h
+                behind.write(y0, y1, to_file_values(h, w.encoding))
             behind.finish()
         except BaseException:   # a failure or a signal: the file is discarded, its writer let go quietly
             if behind is not None:
