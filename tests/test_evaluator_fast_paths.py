@@ -99,9 +99,13 @@ def test_fades_of_one_control_compute_its_parts_once_and_give_the_plain_fades_bi
     for got, x, y in ((first, (a, b, a), (b, b, np.float32(-0.5))), (again, (b, a, a), (a, np.float32(3), b))):
         want = blend(plain, fade, x, y, (c, c, c))
         assert all(np.array_equal(bits(g), bits(w)) for g, w in zip(got, want))
-    for k in range(NumpyMath.FADE_CONTROLS + 1):    # the oldest controls' parts go
+    # c == 1 and c == 0 are counted once, where fade_control makes them: every fade's where reads the counts
+    assert [xp._counts[id(p)] for p in parts[1:]] == [(parts[1], 1), (parts[2], 2)]
+    for k in range(NumpyMath.FADE_CONTROLS + 1):    # the oldest controls' parts go, and their counts
         xp.fade_control(np.full(3, k, dtype=np.float32))
     assert xp.fade_control(c) is not parts and len(xp._controls) <= NumpyMath.FADE_CONTROLS
+    assert all(id(p) not in xp._counts or xp._counts[id(p)][0] is not p for p in parts[1:])
+    assert len(xp._counts) <= 2 * NumpyMath.FADE_CONTROLS
 
 
 def test_plane_noise_tables_tell_signed_zeros_apart():

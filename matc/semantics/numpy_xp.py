@@ -20,6 +20,7 @@ class NumpyMath:
     def __init__(self, dtype):
         self.dtype = np.dtype(dtype)
         self._controls: dict = {}       # id(control) -> (control, its fade parts): fade_control's
+        self._counts: dict = {}         # id(part) -> (part, its count of True): of the parts above
 
     #: How many fade controls' parts are kept (the last ones asked): a texture set's lighting variants
     #: fade by the same mask, one after the other, and the memory they hold stays a few arrays.
@@ -35,8 +36,14 @@ class NumpyMath:
         got = self._controls.get(id(c))
         if got is None or got[0] is not c:      # an id is only its array's while the array is kept
             if len(self._controls) >= self.FADE_CONTROLS:
-                self._controls.pop(next(iter(self._controls)))
+                for part in self._controls.pop(next(iter(self._controls)))[1][1:]:
+                    self._counts.pop(id(part), None)
             got = self._controls[id(c)] = (c, (1.0 - c, c == 1.0, c == 0.0))
+            # each fade's where asks how many of c == 1 and c == 0 hold, for every channel of every fade
+            # by c (a set's variants: a dozen a band): counted once
+            for part in got[1][1:]:
+                if isinstance(part, np.ndarray) and part.ndim:
+                    self._counts[id(part)] = (part, np.count_nonzero(part))
         return got[1]
 
     def const(self, x):
@@ -107,7 +114,8 @@ class NumpyMath:
         # is (values are never changed in place) where it already has the
         # result's shape and dtype.
         if isinstance(cond, np.ndarray) and cond.ndim:
-            true = np.count_nonzero(cond)
+            known = self._counts.get(id(cond))
+            true = known[1] if known is not None and known[0] is cond else np.count_nonzero(cond)
             pick = b if true == 0 else a if true == cond.size else None
             if isinstance(pick, np.ndarray) and pick.shape == cond.shape and pick.dtype == np.result_type(a, b):
                 return pick
