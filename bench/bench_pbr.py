@@ -18,21 +18,37 @@ albedo's and the set's in turns (the same load on a shared machine), and
 with more than one, the median of each turn's ratio, which a loaded
 machine moves less than the ratio of the quickest of each.
 
-Where the time goes (2048², CPU s in one warm process, a quiet moment of a
-two-core host): the albedo alone 0.47, of which its walk 0.29 and its PNG
-0.09 (0.05 to bytes) on the writer thread.  The set's five data maps' PNGs
-alone take 0.35 (the 16-bit height 0.15, ORM 0.08, normal 0.06, metallic
-0.04, roughness 0.02) and their conversion to integers 0.09 (about half
-that since linear data is converted in fewer passes): the albedo's whole
-bake again before anything is evaluated, so to files the CPU ratio stays
-above 2x however little the evaluation adds; only the wall time, where the
-writer threads have a core of their own, can come under it.  The height's
-PNG is encoded last (its range is known at the end), on a writer thread of
-its own while the set's writer thread finishes the other files' last bands.
+Where the time goes (2048², CPU s in one process on a two-core host at a
+load of 3 to 4, each figure about 1.5x a quiet moment's): the albedo alone
+0.85 to 0.89, its walk of the graph 0.63 to 0.66 on the calling thread and
+its PNG 0.21 to 0.23 (0.09 of it the sRGB conversion) on the writer thread.
+The set's calling thread only walks the graph (0.95 to 1.17: every root,
+the lobe weights' variants, the normal's ring of samples, the heights
+spooled); its writer thread (0.78 to 0.96) makes the derived maps and the
+normal's slopes (matc.run.map_bands.Band, ~0.12) and converts and encodes
+five PNGs (albedo 0.21, normal 0.14, ORM 0.14, metallic 0.08, roughness
+0.05); the 16-bit height's PNG (0.21) is encoded last, once its range is
+known, on a writer thread of its own, its rows converted on the calling
+thread beside it.  On two free cores the set's wall time is then about its
+walk plus the height's encoding, against the albedo's walk (by the threads'
+CPU seconds, 1.7 to 2.0x in interleaved runs at that load).  To
+files the CPU ratio stays above 2x: the five data maps' PNGs alone are half
+the albedo's whole bake again, which no sharing of the evaluation saves, and
+on a host whose other work leaves the bake one core the wall ratio is the
+CPU's.  Walking the lobe weights' own fragments on the writer thread too
+(those only derived maps read) was measured and not taken: that thread
+became the slower of the two, and the GIL between two threads of numpy
+calls cost more CPU than it moved.
 At zlib level 1 instead of 4 (files.PNG_ZLIB_LEVEL) the five data maps'
 PNGs would encode in about 70% of the CPU, 19% to 43% larger (this
 stone's maps), the same pixels: not done, the files' size being what the
-level was chosen for.
+level was chosen for (the 16-bit height alone: levels 1 and 2 about 0.75x
+its CPU, 12% to 19% larger; 3 no quicker than 4).  Another libpng filter
+than Up (Sub, Avg, Paeth, a choice per row of two or all five) is not both
+quicker, past the timing's noise, and no larger for this stone's albedo,
+normal, height and ORM;
+metallic alone is both with Sub (10%, 12% smaller) and roughness quicker
+but 9% larger: one map of one material, so every PNG keeps Up.
 """
 from __future__ import annotations
 
