@@ -30,7 +30,8 @@ import numpy as np
 
 from matc.diagnostics import MatcError, diag
 from matc.engines.bands import BAND_POINTS, BakeResult, BakeSettings, StartedEngine, bake_bands, check_settings
-from matc.imageio.files import BehindWriter, Encoding, ImageWriter, choose_encoding, file_kind, metadata
+from matc.imageio.files import (BehindWriter, Encoding, ImageWriter, choose_encoding, file_kind, metadata,
+                               to_file_values)
 from matc.run.maps import MapOptions, SetPlan
 from matc.run.plan_engines import start_plan_engine
 from matc.run.seam import SeamMeter
@@ -58,6 +59,13 @@ def height_range(h: np.ndarray) -> tuple:
 
 def finite_range(h: np.ndarray) -> Optional[tuple]:
     """(min, max) of the finite values of ``h``; None when there is none."""
+    if h.size:
+        # NaN propagates through min and max and inf is no finite value: both finite, every value is, and
+        # they are the range, in two passes instead of a mask and a copy.  A zero is taken of the finite
+        # values as below (of -0 and +0, which a minimum returns may depend on the order it reads them).
+        lo, hi = h.min(), h.max()
+        if np.isfinite(lo) and np.isfinite(hi) and lo != 0 and hi != 0:
+            return float(lo), float(hi)
     finite = h[np.isfinite(h)]
     return (float(finite.min()), float(finite.max())) if finite.size else None
 
@@ -272,20 +280,35 @@ def _open_sinks(stack: contextlib.ExitStack, plan: SetPlan, sinks: dict, paths: 
 
 def _stream(bands, settings: BakeSettings, sinks: dict, meters: dict, writing: _Writing,
             progress: Optional[Callable[[int, int], None]]) -> None:
-    """Every band of the set into its sinks (and the seam meters), the streamed files' on the writer thread."""
+    """Every band of the set into its sinks (and the seam meters), the streamed files' on the writer
+    thread: a file no meter reads has its map read there (a derived map's formula, a normal's slopes
+    made there: map_bands.Band), and whether it is constant seen there too."""
+    behind = [name for name in writing.names if name not in meters]
     for y0, y1, band in bands:
         for name, sink in sinks.items():
+            if name in behind:
+                continue
             sink.same.add(band[name])
             if sink.whole is not None:
                 sink.whole[y0:y1] = band[name]
             elif sink.spool is not None:
                 sink.spool.write(band[name])
-        if writing.behind is not None:
-            writing.behind.write(y0, y1, *(band[name] for name in writing.names))
         for name, meter in meters.items():
             meter.add(band[name])
+        if writing.behind is not None:      # after the reads here: the writer thread has the band alone
+            writing.behind.write(y0, y1, *(_read_behind(band, name, sinks[name]) if name in behind else band[name]
+                                           for name in writing.names))
         if progress is not None:
             progress(y1, settings.height)
+
+
+def _read_behind(band, name: str, sink: _Sink) -> Callable:
+    """A map of ``band`` read on the writer thread, which also sees whether it is constant."""
+    def read():
+        px = band[name]
+        sink.same.add(px)
+        return px
+    return read
 
 
 def _finish_heights(plan: SetPlan, sinks: dict, options: MapOptions) -> None:
@@ -301,9 +324,10 @@ def _finish_heights(plan: SetPlan, sinks: dict, options: MapOptions) -> None:
 
 def _write_spooled(stack: contextlib.ExitStack, sinks: dict, paths: dict, settings: BakeSettings,
                    options: MapOptions, follow_links: bool) -> None:
-    """The spooled height maps written, band by band, still before any rename: the rows read back
-    and normalised here, converted and encoded on a writer thread of their own (BehindWriter), so the
-    tail of a set, its height's PNG once the range is known, is not all on one core."""
+    """The spooled height maps written, band by band, still before any rename: the rows read back,
+    normalised and converted to the file's values here, encoded on a writer thread of their own
+    (BehindWriter), so the tail of a set, its height's PNG once the range is known, is not all on one
+    core: the encoder alone is (bench_pbr's 16-bit height at 2048²: ~0.2 CPU s, its conversion 0.02)."""
     W, H = settings.width, settings.height
     for name, sink in sinks.items():
         if sink.spool is None:
@@ -312,9 +336,10 @@ def _write_spooled(stack: contextlib.ExitStack, sinks: dict, paths: dict, settin
         step = max(1, BAND_POINTS // W)     # in bands, so the encoder's temporaries stay small
         behind = None
         try:
-            behind = BehindWriter(w)
+            behind = BehindWriter(w, converted=True)
             for y0, y1, h in sink.spool.bands(H, step):
-                behind.write(y0, y1, normalized(h, *sink.range) if options.height_range == "normalized" else h)
+                h = normalized(h, *sink.range) if options.height_range == "normalized" else h
+                behind.write(y0, y1, to_file_values(h, w.encoding))
             behind.finish()
         except BaseException:   # a failure or a signal: the file is discarded, its writer let go quietly
             if behind is not None:
