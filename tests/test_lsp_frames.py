@@ -245,11 +245,11 @@ def test_a_long_lint_holds_up_no_other_document_and_closing_cancels_it(server, t
                                                          "position": {"line": 0, "character": 35}})))
     assert "result" in server.response(20)
     assert time.monotonic() - start < 20          # neither waited for the big document's lint
-    # the big document's lint runs on in one process (seen within 10 s: one look may fall between its job's
-    # text arriving and its parse, or on a moment its threads all wait)
+    # the big document's lint runs on, in a share each of two processes (matc.lsp.linting._sharers; seen within
+    # 10 s: one look may fall between its job's text arriving and its parse, or on a moment its threads all wait)
     deadline = time.monotonic() + 10
-    while _busy_lint_processes(server.proc.pid) != 1:
-        assert time.monotonic() < deadline, f"{_busy_lint_processes(server.proc.pid)} lint processes busy, not 1"
+    while _busy_lint_processes(server.proc.pid) < 1:
+        assert time.monotonic() < deadline, "no lint process busy with the big document"
         time.sleep(0.05)
     processes = _lint_processes(server.proc.pid)
     # a newer version of the big document: its stale lint stops at once, the new text is linted

@@ -93,15 +93,43 @@ class ChunkCache:
         now.setdefault(text, {})[line] = got
         return got
 
+    def keep(self, path: str, line: int, text: str):
+        """A chunk another process parses (a share of the file, see
+        parse_share): its parse, where one is kept, stays kept (moved to
+        ``line`` where it was elsewhere); none is made."""
+        if text in self._now.get(path, {}) or text in self._before.get(path, {}):
+            self.piece(path, line, text)
+
     def forget(self, path: str):
         self._now.pop(path, None)
         self._before.pop(path, None)
 
 
-def parse_chunked(text: str, path: str, cache: ChunkCache) -> tuple[Optional[A.Module], list]:
-    """parse(text, path), from the chunks' parses kept in ``cache``."""
+class Unshared(Exception):
+    """A share of the file cannot be parsed apart from the rest (a chunk of
+    it has a syntax error, whose recovery may read on into the next chunks):
+    the whole file must be parsed in one process."""
+
+
+def share_of(text: str, start: int, share: tuple[int, int]) -> bool:
+    """Whether the chunk at offset ``start`` is in share ``share`` = (k, n) of
+    the file: every chunk that is no material is in every share (each share
+    needs the file's functions and imports); a material is in the share its
+    offset falls in when the text is cut in n equal parts."""
+    k, n = share
+    if not text.startswith("material", start):
+        return True
+    return min(n - 1, n * start // max(1, len(text))) == k
+
+
+def parse_chunked(text: str, path: str, cache: ChunkCache, share: Optional[tuple[int, int]] = None
+                  ) -> tuple[Optional[A.Module], list]:
+    """parse(text, path), from the chunks' parses kept in ``cache``; with
+    ``share`` (k, n), only the declarations of that share (share_of): the
+    materials of the others are left out, not parsed (and Unshared raised
+    where a chunk of the share has a syntax error)."""
     starts = chunk_starts(text)
-    if len(starts) < 2:
+    if len(starts) < 2 and share is None:
         return parse(text, path)
     bounds = starts + [len(text)]
     lines = [1]
@@ -110,7 +138,8 @@ def parse_chunked(text: str, path: str, cache: ChunkCache) -> tuple[Optional[A.M
     cache.begin(path)
     finished = False
     try:
-        pieces = _pieces(text, path, cache, bounds, lines)
+        pieces = _pieces(text, path, cache, bounds, lines) if share is None else \
+            _share_pieces(text, path, cache, bounds, lines, share)
         finished = True
     finally:
         cache.end(path, finished)
@@ -141,6 +170,22 @@ def _pieces(text, path, cache: ChunkCache, bounds, lines) -> Optional[list[Piece
             return None
         out.append(joint)
         i = j
+    return out
+
+
+def _share_pieces(text, path, cache: ChunkCache, bounds, lines, share) -> list[Piece]:
+    """The pieces of the share's chunks, each parsed alone (the parse of the
+    whole file's where each parses cleanly: see the module's docstring)."""
+    out = []
+    for i in range(len(bounds) - 1):
+        chunk = text[bounds[i]:bounds[i + 1]]
+        if not share_of(text, bounds[i], share):
+            cache.keep(path, lines[i], chunk)
+            continue
+        alone = cache.piece(path, lines[i], chunk)
+        if not alone.parsed or alone.diagnostics:
+            raise Unshared()
+        out.append(alone)
     return out
 
 

@@ -62,6 +62,7 @@ class Session:
         self._seen: dict[str, dict] = {}        # what this run used, by path
         self._now: dict[int, tuple] = {}        # id(material) -> (_Kept, line shift, path), this run's
         self.cancelled = False
+        self.share: Optional[tuple] = None      # (path, k, n): parse only share k of n of that file (chunks.share_of)
         self.lowered = 0                        # materials lowered, not reused: for tests and benchmarks
 
     @contextlib.contextmanager
@@ -212,7 +213,8 @@ def parse_source(text: str, path: str):
     if s is None:
         return parse(text, path)
     s.check()
-    return parse_chunked(text, path, s.chunks)
+    share = s.share[1:] if s.share is not None and s.share[0] == path else None
+    return parse_chunked(text, path, s.chunks, share)
 
 
 def file_stamp(real: str) -> tuple:

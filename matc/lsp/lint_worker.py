@@ -43,13 +43,20 @@ def decode(v: dict) -> Diagnostic:
 def lint(text: str, path: str) -> list:
     """matc lint's diagnostics of the text; one in an imported file is shown
     on the import that reads it (its message says where, a note points there)."""
+    here, elsewhere = lint_parts(text, path)
+    return here + elsewhere
+
+
+def lint_parts(text: str, path: str) -> tuple[list, list]:
+    """lint's diagnostics in two lists: those in the file, in matc lint's
+    order, and those shown on its imports, in the order of where they are."""
     from matc import api
     from matc.system.inputs import Source
     res = api.lint(Source(text, path))
     here, elsewhere = [], []
     for d in res.diagnostics:       # one pass: a 100,000-finding file is linted in linear time
         (here if d.span is None or d.span.file == path else elsewhere).append(d)
-    return here + _on_imports(elsewhere, text, path) if elsewhere else here
+    return here, _on_imports(elsewhere, text, path) if elsewhere else []
 
 
 def _on_imports(diags, text: str, path: str) -> list:
@@ -95,6 +102,8 @@ def laid_out(text: str, path: str, chunks, cache, lines) -> list:
     return [[p.first_line, p.last_line, new] for p, new in got]
 
 
+#: The most shares a document is linted in (matc.lsp.linting._sharers; see _share_answer).
+MAX_SHARES = 8
 #: What a process lints once before its first job (see _warm_up).
 _WARM_UP = ('fn tint(x, c) = x * c\nmaterial warm_up {\n    uv = geometry("map_u", "map_v", "")\n'
             '    n = noise(perlin, uv * 8)\n    b = tint(n, rgb(1 / 10, 0.5, 0.25))\n'
@@ -116,6 +125,7 @@ def _warm_up() -> None:
 
 def _answer(job: dict, session, pieces, texts, cancelled: bool) -> dict:
     """The reply to a lint or format job (see main), done in the session."""
+    from matc.frontend.chunks import Unshared
     from matc.frontend.incremental import Cancelled
     job_id = job.get("id")
     try:
@@ -125,14 +135,41 @@ def _answer(job: dict, session, pieces, texts, cancelled: bool) -> dict:
             if "format" in job:
                 return {"id": job_id, "pieces": laid_out(job["text"], job["path"], session.chunks, pieces,
                                                          job["format"])}
+            if "share" in job:
+                return _share_answer(job, session, texts)
             # each finding's JSON text (matc.lsp.linting reads them back), kept by the finding
             return {"id": job_id, "diagnostics": texts.of(job["path"], lint(job["text"], job["path"]),
                                                           lambda d: json.dumps(encode(d)))}
     except Cancelled:
         return {"id": job_id, "cancelled": True}
+    except Unshared:
+        return {"id": job_id, "unshared": True}
     except Exception as e:          # said to the server, which logs it; the process goes on
         import traceback
         return {"id": job_id, "error": f"{type(e).__name__}: {e}", "trace": traceback.format_exc()}
+
+
+def _share_answer(job: dict, session, texts) -> dict:
+    """The reply to a lint of one share of a text (matc.frontend.chunks.share_of):
+    its findings as a lint job's, the first ``here`` of them in the file (see
+    lint_parts); matc.lsp.linting merges the shares'."""
+    k, n = job["share"]
+    path = job["path"]
+    session.share = (path, k, n)
+    try:
+        here, elsewhere = lint_parts(job["text"], path)
+    finally:
+        session.share = None
+    return {"id": job["id"], "here": len(here),
+            "diagnostics": texts.of(f"{path}\0{k}", here + elsewhere, lambda d: json.dumps(encode(d)))}
+
+
+def _forget(path: str, session, pieces, texts) -> None:
+    """Drop what is kept of a closed document (its shares' findings too)."""
+    session.forget(path)
+    pieces.forget(path)
+    for key in (path, *(f"{path}\0{k}" for k in range(MAX_SHARES))):
+        texts.forget(key)
 
 
 def main() -> None:
@@ -141,7 +178,9 @@ def main() -> None:
     "error"}, or {"id", "cancelled": true} when {"cancel": id} came before
     it was done); {"id", "text", "path",
     "format": lines or null} with {"id", "pieces"} (see laid_out);
-    {"forget": path} drops what is kept of a closed document and is not
+    {"id", "text", "path", "share": [k, n]} lints share k of n of the text
+    (_share_answer), or answers {"id", "unshared": true} where the share
+    cannot be parsed apart; {"forget": path} drops what is kept of a closed document and is not
     answered.  What is kept between
     jobs (matc.frontend.incremental.Session) makes a lint after an edit
     re-parse and re-lint only what the edit touched."""
@@ -180,9 +219,7 @@ def main() -> None:
     reading.start()
     while (job := jobs.get()) is not None:
         if "forget" in job:
-            session.forget(job["forget"])
-            pieces.forget(job["forget"])
-            texts.forget(job["forget"])
+            _forget(job["forget"], session, pieces, texts)
             continue
         running[0] = job_id = job.get("id")
         reply = _answer(job, session, pieces, texts, job_id in cancelled or not reading.is_alive())

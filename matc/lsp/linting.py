@@ -12,14 +12,16 @@ linted it last too: that one has its parse.
 from __future__ import annotations
 
 import asyncio
+import collections
 import itertools
 import json
 import logging
 import os
+import re
 import sys
 from typing import Optional
 
-from matc.lsp.lint_worker import decode
+from matc.lsp.lint_worker import MAX_SHARES, decode
 from matc.lsp.publishing import Memo
 
 log = logging.getLogger("matc.lsp")
@@ -27,6 +29,51 @@ log = logging.getLogger("matc.lsp")
 _REPLY_LIMIT = 1 << 30
 #: Seconds a process told to stop may take before it is killed.
 STOP_S = 2.0
+
+
+#: A document of this many characters or more is linted in shares at its open (Linters._sharers).
+SPLIT_MIN_CHARS = 40_000
+_MATERIAL_NAME = re.compile(r"^material\b[ \t]*([A-Za-z_][A-Za-z0-9_]*)?", re.M)
+
+
+def shareable(text: str, path: str) -> bool:
+    """Whether the text may be linted in shares: matc source whose
+    materials' names, as found at the start of a line, are there and each
+    once (a material defined twice is told in one process)."""
+    from matc.system.inputs import kind_by_extension
+    if kind_by_extension(path) not in (None, "mat"):
+        return False
+    names = _MATERIAL_NAME.findall(text)
+    return "" not in names and len(set(names)) == len(names)
+
+
+def merged(parts: list) -> list:
+    """One lint's diagnostics from those of its shares ((in the file, on its
+    imports) each, as matc.lsp.lint_worker.lint_parts gives them): what
+    every share reports once (its functions', its imports'), an import
+    unused only where no share uses it (W408), in matc lint's order."""
+    from matc.diagnostics import Diagnostic
+    n = len(parts)
+    unused = collections.Counter((d.code, d.message, d.span) for here, _ in parts for d in here if d.code == "W408")
+    here, seen = [], set()
+    for got, _ in parts:
+        for d in got:
+            k = (d.code, d.message, d.span)
+            if k not in seen and (d.code != "W408" or unused[k] == n):
+                seen.add(k)
+                here.append(d)
+    elsewhere, seen = [], set()
+    for _, got in parts:
+        for d in got:
+            k = (d.code, d.message, d.span, d.notes)
+            if k not in seen:
+                seen.add(k)
+                elsewhere.append(d)
+    here.sort(key=Diagnostic.sort_key)
+    # shown on an import: in the order of where they are (the note "here")
+    elsewhere.sort(key=lambda d: (d.notes[0].span.file, d.notes[0].span.line, d.notes[0].span.col, d.code,
+                                  d.message))
+    return here + elsewhere
 
 
 class LintFailed(Exception):
@@ -40,6 +87,7 @@ class _Worker:
         self.proc, self.lock = proc, asyncio.Lock()
         self.stopping: Optional[str] = None     # the path whose stopped lint it is finishing
         self.working: Optional[str] = None      # the path of the job it is doing
+        self.sharing = False                    # the job is a share of a document (Linters._lint_shares)
 
     def send(self, message: dict):
         self.proc.stdin.write(json.dumps(message).encode() + b"\n")
@@ -63,6 +111,7 @@ class Linters:
         self.ids = itertools.count(1)
         self._stopping: set = set()                 # tasks that wait for a stopped job's end
         self.read = Memo()                          # each document's findings, by their JSON text as last read
+        self.split: dict[str, list] = {}            # path -> the processes that lint a share of it each
 
     async def _start(self):
         return await asyncio.create_subprocess_exec(
@@ -70,12 +119,14 @@ class Linters:
             stdout=asyncio.subprocess.PIPE, limit=_REPLY_LIMIT)
 
     async def warm(self):
-        """Start a process before the first lint needs one."""
-        if not self.workers:
+        """Start the processes before the first lint needs them (a big
+        document's open is linted on all of them: see _sharers)."""
+        while len(self.workers) < self.size:
             try:
                 self.workers.append(_Worker(await self._start()))
             except OSError as e:
                 log.warning("no lint process (%s): lints run in the server", e)
+                return
 
     async def _acquire(self, path: str, wait_for_mine: bool = False) -> _Worker:
         """A free process, the one that linted ``path`` last if it is free (or
@@ -88,7 +139,8 @@ class Linters:
         w = mine if ours else None
         if w is None and free:
             w = free[0]
-        if w is None and len(self.workers) < self.size:
+        # one more while processes lint shares of a document: no other document waits for those
+        if w is None and len(self.workers) < self.size + any(x.sharing for x in self.workers):
             w = _Worker(await self._start())
             self.workers.append(w)
         if w is None:
@@ -100,10 +152,56 @@ class Linters:
         """matc lint's diagnostics of the text (matc.lsp.lint_worker.lint);
         ``in_server`` (an awaitable function of text and path) lints where no
         process can be started (a frozen interpreter, a sandbox)."""
+        sharers = self._sharers(text, path)
+        if sharers:
+            got = await self._lint_shares(text, path, sharers)
+            if got is not None:
+                return got
         reply = await self._job({"text": text, "path": path}, path, False)
         if reply is None:
             return await in_server(text, path)
         return self.read.of(path, reply["diagnostics"], lambda t: decode(json.loads(t)))
+
+    def _sharers(self, text: str, path: str) -> Optional[list]:
+        """The processes that lint a share each of the text, or None where one
+        lints it whole: a big document no process has linted yet (its open),
+        when two are free, and then at each edit while it parses cleanly (each
+        process keeps its share's analysis: matc.frontend.incremental)."""
+        ws = self.split.get(path)
+        if ws is not None:
+            if all(w in self.workers for w in ws) and shareable(text, path):
+                return ws
+            del self.split[path]
+            return None
+        if path in self.last or len(text) < SPLIT_MIN_CHARS or not shareable(text, path):
+            return None
+        free = [w for w in self.workers if not w.lock.locked()]
+        return free[:MAX_SHARES] if len(free) >= 2 else None
+
+    async def _lint_shares(self, text: str, path: str, ws: list) -> Optional[list]:
+        """The text's diagnostics, a share linted by each process and merged
+        (merged); None where a share cannot be parsed apart (a syntax error):
+        then the document is linted whole, by the first of them, from now on."""
+        n = len(ws)
+        self.split[path] = ws
+
+        async def share(k: int, w: _Worker):
+            await w.lock.acquire()
+            w.sharing = True
+            try:
+                return await self._run_on(w, {"text": text, "path": path, "share": [k, n]}, path)
+            finally:
+                w.sharing = False
+        replies = await asyncio.gather(*(share(k, w) for k, w in enumerate(ws)))
+        self.last[path] = ws[0]
+        if any(r.get("unshared") for r in replies):
+            self.split.pop(path, None)
+            return None
+        parts = []
+        for k, r in enumerate(replies):
+            got = self.read.of(f"{path}\0{k}", r["diagnostics"], lambda t: decode(json.loads(t)))
+            parts.append((got[:r["here"]], got[r["here"]:]))
+        return merged(parts)
 
     async def format(self, text: str, path: str, lines, in_server):
         """matc.lsp.lint_worker.laid_out of the text, in the process that
@@ -120,6 +218,10 @@ class Linters:
             w = await self._acquire(path, wait_for_mine)
         except OSError:
             return None
+        return await self._run_on(w, message, path)
+
+    async def _run_on(self, w: _Worker, message: dict, path: str) -> dict:
+        """The reply of ``w`` (its lock held, released here) to the job."""
         job_id = next(self.ids)
         handed_on = False
         w.working = path
@@ -173,13 +275,18 @@ class Linters:
             self.workers.remove(w)
         for path in [p for p, x in self.last.items() if x is w]:
             del self.last[path]
+        for path in [p for p, ws in self.split.items() if w in ws]:
+            del self.split[path]
         _kill(w.proc)
 
     def forget(self, path: str):
-        """The document closed: its process drops what it kept of it."""
+        """The document closed: its processes drop what they kept of it."""
         self.read.forget(path)
+        ws = self.split.pop(path, [])
+        for k in range(len(ws)):
+            self.read.forget(f"{path}\0{k}")
         w = self.last.pop(path, None)
-        if w is not None:
+        for w in {*ws, *([w] if w is not None else [])}:
             try:
                 w.send({"forget": path})
             except (OSError, RuntimeError):
