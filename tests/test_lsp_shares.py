@@ -12,7 +12,8 @@ from collections import Counter
 
 import pytest
 
-from matc.frontend.chunks import Unshared
+from matc.frontend.chunks import ChunkCache, Unshared
+from matc.frontend.format_pieces import format_pieces
 from matc.frontend.incremental import Session
 from matc.lsp import lint_worker
 from matc.lsp.linting import SPLIT_MIN_CHARS, Linters, merged, shareable
@@ -90,6 +91,27 @@ def test_an_edit_lints_each_share_from_what_it_kept_and_a_syntax_error_parses_wh
             lint_worker.lint_parts(broken, doc)
 
 
+_LAYOUT = ('# head\nimport "a.mat"\nimport "b.mat"\n\n\nimport "c.mat"\nmaterial a {\n  output color(front: 1)\n}\n'
+           '# c1\n\n# c2\nfn f(x) = x\nmaterial b { output color(front: f(1)) } # t\n\n\nmaterial c {\n'
+           ' output color(front: 2)}\n# tail\n')
+
+
+@pytest.mark.parametrize("n", [2, 3])
+@pytest.mark.parametrize("text", [_LAYOUT, generated(30)], ids=["layout", "generated"])
+def test_the_shares_pieces_laid_out_are_the_whole_files_layout(text, n):
+    def pieces(share=None, lines=None):
+        return [(p.first_line, p.last_line, new)
+                for p, new in format_pieces(text, "doc.mat", ChunkCache(), None, lines, share)]
+    whole = pieces()
+    assert sorted(p for k in range(n) for p in pieces((k, n))) == whole
+    assert all(len(pieces((k, n))) < len(whole) for k in range(n))
+    line = len(text.split("\n")) - 4
+    assert sorted(p for k in range(n) for p in pieces((k, n), (line, line))) == pieces(lines=(line, line)) != []
+    with pytest.raises(Unshared):       # a declaration after another on its line: laid out whole
+        format_pieces(text.replace("\n}\n", "\n} material extra {\n    output color(front: 1)\n}\n", 1), "doc.mat",
+                      ChunkCache(), None, None, (0, n))
+
+
 def test_a_material_name_defined_twice_or_not_found_is_linted_whole():
     assert shareable("material a {}\nmaterial b {}\n", "x.mat")
     assert not shareable("material a {}\nmaterial a {}\n", "x.mat")
@@ -109,6 +131,8 @@ def test_a_big_documents_open_is_linted_in_shares_by_the_processes_as_one_lints_
         try:
             opened = await asyncio.wait_for(linters.lint(text, doc, None), 120)
             split = list(linters.split.get(doc, ()))
+            laid = await asyncio.wait_for(linters.format(text, doc, None, None), 120)
+            assert laid == lint_worker.laid_out(text, doc, ChunkCache(), None, None)
             unsplit = await asyncio.wait_for(linters.lint(broken, doc, None), 120)
             return opened, split, unsplit, dict(linters.split)
         finally:

@@ -111,23 +111,27 @@ class Unshared(Exception):
     the whole file must be parsed in one process."""
 
 
+def owner(text: str, start: int, n: int) -> int:
+    """The share (of n) whose part of the text, cut in n equal parts, the
+    offset ``start`` falls in."""
+    return min(n - 1, n * start // max(1, len(text)))
+
+
 def share_of(text: str, start: int, share: tuple[int, int]) -> bool:
     """Whether the chunk at offset ``start`` is in share ``share`` = (k, n) of
     the file: every chunk that is no material is in every share (each share
-    needs the file's functions and imports); a material is in the share its
-    offset falls in when the text is cut in n equal parts."""
-    k, n = share
-    if not text.startswith("material", start):
-        return True
-    return min(n - 1, n * start // max(1, len(text))) == k
+    needs the file's functions and imports); a material is in its owner's."""
+    return not text.startswith("material", start) or owner(text, start, share[1]) == share[0]
 
 
-def parse_chunked(text: str, path: str, cache: ChunkCache, share: Optional[tuple[int, int]] = None
-                  ) -> tuple[Optional[A.Module], list]:
+def parse_chunked(text: str, path: str, cache: ChunkCache, share: Optional[tuple[int, int]] = None,
+                  around: bool = False) -> tuple[Optional[A.Module], list]:
     """parse(text, path), from the chunks' parses kept in ``cache``; with
     ``share`` (k, n), only the declarations of that share (share_of): the
     materials of the others are left out, not parsed (and Unshared raised
-    where a chunk of the share has a syntax error)."""
+    where a chunk of the share has a syntax error); ``around``: and the
+    chunks either side of each chunk its owner (owner) (its layout reads
+    where the declarations before and after it end: format_pieces)."""
     starts = chunk_starts(text)
     if len(starts) < 2 and share is None:
         return parse(text, path)
@@ -139,7 +143,7 @@ def parse_chunked(text: str, path: str, cache: ChunkCache, share: Optional[tuple
     finished = False
     try:
         pieces = _pieces(text, path, cache, bounds, lines) if share is None else \
-            _share_pieces(text, path, cache, bounds, lines, share)
+            _share_pieces(text, path, cache, bounds, lines, share, around)
         finished = True
     finally:
         cache.end(path, finished)
@@ -173,13 +177,14 @@ def _pieces(text, path, cache: ChunkCache, bounds, lines) -> Optional[list[Piece
     return out
 
 
-def _share_pieces(text, path, cache: ChunkCache, bounds, lines, share) -> list[Piece]:
+def _share_pieces(text, path, cache: ChunkCache, bounds, lines, share, around: bool) -> list[Piece]:
     """The pieces of the share's chunks, each parsed alone (the parse of the
     whole file's where each parses cleanly: see the module's docstring)."""
-    out = []
-    for i in range(len(bounds) - 1):
+    out, n = [], len(bounds) - 1
+    owned = [owner(text, b, share[1]) == share[0] for b in bounds[:-1]] if around else None
+    for i in range(n):
         chunk = text[bounds[i]:bounds[i + 1]]
-        if not share_of(text, bounds[i], share):
+        if not share_of(text, bounds[i], share) and not (around and any(owned[max(0, i - 1):i + 2])):
             cache.keep(path, lines[i], chunk)
             continue
         alone = cache.piece(path, lines[i], chunk)

@@ -100,27 +100,41 @@ class PieceCache:
 
 
 def format_pieces(text: str, path: str, chunks=None, cache: Optional[PieceCache] = None,
-                  lines: Optional[tuple[int, int]] = None) -> list[tuple[Piece, str]]:
+                  lines: Optional[tuple[int, int]] = None, share: Optional[tuple[int, int]] = None
+                  ) -> list[tuple[Piece, str]]:
     """(piece, what the whole file's layout makes of it: the separator and
     its lines) for every piece, or those that hold a line in ``lines``
     (first, last: 1-based); one piece, the whole text, where the file cannot
     be cut.  ``chunks``: a matc.frontend.chunks.ChunkCache for the parse of
-    ``text`` (the document's).  Raises MatcError as format_source does."""
+    ``text`` (the document's).  ``share`` (k, n): only the pieces of the
+    declarations share k of n owns (matc.frontend.chunks.owner), from a parse
+    of those and the chunks either side (Unshared where that cannot be).
+    Raises MatcError as format_source does."""
+    from matc.frontend.chunks import Unshared, owner
     from matc.frontend.format import format_source
     from matc.system.deep import run_deep
     text = text.replace("\r\n", "\n")
-    module = run_deep(_parsed, text, path, chunks)
+    module = run_deep(_parsed, text, path, chunks, share)
     pieces = cut(text, module)
+    if pieces is None and share is not None:
+        raise Unshared()        # laid out whole, by one process
     if pieces is None:
         whole = Piece(0, len(text), 1, text.count("\n") + 1, text, False)
         return [(whole, format_source(text, path))]
     chosen = [(k, p) for k, p in enumerate(pieces)
-              if lines is None or (p.first_line <= lines[1] and lines[0] <= p.last_line)]
+              if (lines is None or (p.first_line <= lines[1] and lines[0] <= p.last_line))
+              and (share is None or owner(text, _item_start(text, p, module.items[k]), share[1]) == share[0])]
     trees = {p.text: (module.items[k], p) for k, p in chosen}
     comment_lines = [c.span.line for c in module.comments]
     laid = run_deep((cache or PieceCache()).laid_out, path, [p.text for _, p in chosen],
                     lambda t: _laid_out(t, path, *_piece_module(module, comment_lines, *trees[t])))
-    return [(p, separator(p, k) + new) for (k, p), new in zip(chosen, laid)]
+    # the file's first piece is the one at its first line (a share's first may be another)
+    return [(p, separator(p, k if share is None else int(p.first_line > 1)) + new) for (k, p), new in zip(chosen, laid)]
+
+
+def _item_start(text: str, piece: Piece, item) -> int:
+    """The offset of the start of the line the piece's declaration starts on."""
+    return piece.start + sum(len(x) + 1 for x in piece.text.split("\n")[:item.span.line - piece.first_line])
 
 
 def _piece_module(module: A.Module, comment_lines: list, item, piece: Piece) -> tuple[A.Module, int]:
@@ -142,10 +156,13 @@ def format_by_pieces(text: str, path: str = "<input>", chunks=None, cache: Optio
     return "".join(new for _, new in format_pieces(text, path, chunks, cache))
 
 
-def _parsed(text: str, path: str, chunks) -> A.Module:
-    from matc.frontend.chunks import parse_chunked
+def _parsed(text: str, path: str, chunks, share=None) -> A.Module:
+    from matc.frontend.chunks import ChunkCache, parse_chunked
     from matc.frontend.parser import parse
-    module, diags = parse(text, path) if chunks is None else parse_chunked(text, path, chunks)
+    if share is not None:
+        module, diags = parse_chunked(text, path, chunks or ChunkCache(), share, around=True)
+    else:
+        module, diags = parse(text, path) if chunks is None else parse_chunked(text, path, chunks)
     if diags or module is None:
         raise MatcError(diags or [diag("E100", f"{path} cannot be parsed")])
     return module

@@ -86,17 +86,20 @@ def _on_imports(diags, text: str, path: str) -> list:
     return out
 
 
-def laid_out(text: str, path: str, chunks, cache, lines) -> list:
+def laid_out(text: str, path: str, chunks, cache, lines, share=None) -> list:
     """[first line, last line, what matc fmt's layout of the whole text makes
     of those lines] of each declaration's piece, or of those with a line in
     ``lines`` (first, last: 1-based; None: all), matc.frontend.format_pieces;
     None where the text does not parse (matc fmt leaves it as it is).  The
     parse is the one the last lint of the text made (``chunks``, the
-    session's), not made again: it was 40 % of a formatting request."""
+    session's), not made again: it was 40 % of a formatting request.
+    ``share`` (k, n): the pieces of that share's declarations alone
+    (matc.frontend.format_pieces), from the parse of its lints of the text."""
     from matc.diagnostics import MatcError
     from matc.frontend.format_pieces import format_pieces
     try:
-        got = format_pieces(text, path, chunks, cache, tuple(lines) if lines else None)
+        got = format_pieces(text, path, chunks, cache, tuple(lines) if lines else None,
+                            tuple(share) if share else None)
     except MatcError:
         return None
     return [[p.first_line, p.last_line, new] for p, new in got]
@@ -134,7 +137,7 @@ def _answer(job: dict, session, pieces, texts, cancelled: bool) -> dict:
                 session.cancel()
             if "format" in job:
                 return {"id": job_id, "pieces": laid_out(job["text"], job["path"], session.chunks, pieces,
-                                                         job["format"])}
+                                                         job["format"], job.get("share"))}
             if "share" in job:
                 return _share_answer(job, session, texts)
             # each finding's JSON text (matc.lsp.linting reads them back), kept by the finding
@@ -179,6 +182,7 @@ def main() -> None:
     it was done); {"id", "text", "path",
     "format": lines or null} with {"id", "pieces"} (see laid_out);
     {"id", "text", "path", "share": [k, n]} lints share k of n of the text
+    (with "format": lays out that share's pieces)
     (_share_answer), or answers {"id", "unshared": true} where the share
     cannot be parsed apart; {"forget": path} drops what is kept of a closed document and is not
     answered.  What is kept between

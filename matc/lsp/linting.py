@@ -182,20 +182,9 @@ class Linters:
         """The text's diagnostics, a share linted by each process and merged
         (merged); None where a share cannot be parsed apart (a syntax error):
         then the document is linted whole, by the first of them, from now on."""
-        n = len(ws)
         self.split[path] = ws
-
-        async def share(k: int, w: _Worker):
-            await w.lock.acquire()
-            w.sharing = True
-            try:
-                return await self._run_on(w, {"text": text, "path": path, "share": [k, n]}, path)
-            finally:
-                w.sharing = False
-        replies = await asyncio.gather(*(share(k, w) for k, w in enumerate(ws)))
-        self.last[path] = ws[0]
-        if any(r.get("unshared") for r in replies):
-            self.split.pop(path, None)
+        replies = await self._on_shares(ws, {"text": text, "path": path}, path)
+        if replies is None:
             return None
         parts = []
         for k, r in enumerate(replies):
@@ -207,10 +196,33 @@ class Linters:
         """matc.lsp.lint_worker.laid_out of the text, in the process that
         linted it last, which has its parse; ``in_server`` (an awaitable
         function of text, path and lines) where no process can be started."""
+        ws = self.split.get(path)
+        if ws is not None and all(w in self.workers for w in ws):
+            got = await self._on_shares(ws, {"text": text, "path": path, "format": lines}, path)
+            if got is not None and all(r["pieces"] is not None for r in got):
+                return sorted((p for r in got for p in r["pieces"]), key=lambda p: p[0])
         reply = await self._job({"text": text, "path": path, "format": lines}, path, True)
         if reply is None:
             return await in_server(text, path, lines)
         return reply["pieces"]
+
+    async def _on_shares(self, ws: list, message: dict, path: str) -> Optional[list]:
+        """Each process's reply to the job for its share (k of len(ws)); None
+        where one cannot do its share apart (a syntax error, a declaration
+        starting on the line one ends), and the document is done whole from then on."""
+        async def share(k: int, w: _Worker):
+            await w.lock.acquire()
+            w.sharing = True
+            try:
+                return await self._run_on(w, {**message, "share": [k, len(ws)]}, path)
+            finally:
+                w.sharing = False
+        replies = await asyncio.gather(*(share(k, w) for k, w in enumerate(ws)))
+        self.last[path] = ws[0]
+        if any(r.get("unshared") for r in replies):
+            self.split.pop(path, None)
+            return None
+        return replies
 
     async def _job(self, message: dict, path: str, wait_for_mine: bool) -> Optional[dict]:
         """The reply of a process to the job; None where none can be started."""
