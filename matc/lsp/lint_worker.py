@@ -182,11 +182,10 @@ def main() -> None:
     it was done); {"id", "text", "path",
     "format": lines or null} with {"id", "pieces"} (see laid_out);
     {"id", "text", "path", "share": [k, n]} lints share k of n of the text
-    (with "format": lays out that share's pieces)
-    (_share_answer), or answers {"id", "unshared": true} where the share
-    cannot be parsed apart; {"forget": path} drops what is kept of a closed document and is not
-    answered.  What is kept between
-    jobs (matc.frontend.incremental.Session) makes a lint after an edit
+    (_share_answer; with "format", lays out that share's pieces), or answers
+    {"id", "unshared": true} where the share cannot be done apart;
+    {"forget": path} drops what is kept of a closed document and is not
+    answered.  What is kept between jobs (matc.frontend.incremental.Session) makes a lint after an edit
     re-parse and re-lint only what the edit touched."""
     import queue
     import threading

@@ -8,6 +8,15 @@ stops at its next declaration and is used again, or is killed when it does
 not stop within STOP_S.  Two documents lint at once on two processes, and
 the server answers meanwhile.  A document is formatted by the process that
 linted it last too: that one has its parse.
+
+A big document (SPLIT_MIN_CHARS) is opened in shares: each free process
+lints the file's functions and imports and a share of its materials (a part
+of the text, matc.frontend.chunks.share_of), and the findings are merged as
+one lint of the whole gives them (merged).  Its edits and formatting go on
+in shares, each process from what it kept of its own, until a syntax error
+(whose recovery may read on into the next share) or a material name defined
+twice: from then on one process does it whole.  While processes lint shares
+one more may be started, so that no other document waits for them.
 """
 from __future__ import annotations
 
@@ -221,6 +230,10 @@ class Linters:
         self.last[path] = ws[0]
         if any(r.get("unshared") for r in replies):
             self.split.pop(path, None)
+            for k, w in enumerate(ws):
+                self.read.forget(f"{path}\0{k}")
+                if k:           # the first does it whole from now on; the others drop what they kept
+                    _send(w, {"forget": path})
             return None
         return replies
 
@@ -299,15 +312,20 @@ class Linters:
             self.read.forget(f"{path}\0{k}")
         w = self.last.pop(path, None)
         for w in {*ws, *([w] if w is not None else [])}:
-            try:
-                w.send({"forget": path})
-            except (OSError, RuntimeError):
-                pass
+            _send(w, {"forget": path})
 
     def close(self):
         for w in self.workers:
             _kill(w.proc)
         self.workers.clear()
+
+
+def _send(w: _Worker, message: dict):
+    """Send what needs no reply (a process that is gone needs it no more)."""
+    try:
+        w.send(message)
+    except (OSError, RuntimeError):
+        pass
 
 
 def _kill(proc):
