@@ -55,3 +55,23 @@ def test_a_memo_makes_only_what_the_last_call_did_not_have():
     assert made == ["a", "b", "c", "a"]
     memo.forget("p")
     assert memo.of("p", ["c"], lambda x: made.append(x) or x.upper()) == ["C"] and made[-1] == "c"
+
+
+def test_a_findings_json_written_directly_is_the_converters_form_of_it(tmp_path):
+    """lsp_json writes a finding whose notes are all in the document itself;
+    it is what the protocol's converter makes of to_lsp's, key for key."""
+    import json
+
+    from lsprotocol import types as T
+
+    from matc.lsp.lint_worker import lint
+    from matc.lsp.server import to_lsp
+    (tmp_path / "lib.mat").write_text("fn half(x) = x / 0\nfn broken(x) = x +\n")
+    text = 'import "lib.mat"\n' + TEXT + "material e {\n    t = half(2) * 😀\n    output color(front: rgb(3, 0, 0))\n}\n"
+    path = str(tmp_path / "doc.mat")
+    diags = lint(text, path)
+    st, conv = State(1, text, path), default_converter()
+    written = [d for d in diags if all(n.span is None or n.span.file == path for n in d.notes)]
+    assert any(d.notes for d in written) and len(written) < len(diags)   # notes here, and one in lib.mat
+    assert [lsp_json(d, st, conv) for d in diags] == \
+        [json.dumps(conv.unstructure(to_lsp(d, st), T.Diagnostic)) for d in diags]
