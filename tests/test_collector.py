@@ -7,6 +7,7 @@ from __future__ import annotations
 import gc
 import subprocess
 import sys
+import weakref
 
 import pytest
 
@@ -118,3 +119,39 @@ def test_freeze_loaded_freezes_only_what_a_tuned_process_loaded():
              "print(gc.get_freeze_count() - frozen >= 1000, file=sys.stderr)\n")
     got = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
     assert got.stderr.split()[-1:] == ["True"], got.stderr
+
+
+def test_a_deferring_process_collects_between_its_jobs_never_in_one():
+    """collector.Deferred (the lint processes'): no pass however much a job
+    makes; after it, the generation CPython's cadence at tune()'s thresholds
+    would reach, and the cycles the job left are freed then."""
+    from matc.system.collector import MIDDLE, OLD, Deferred
+    passes = []
+
+    def seen(phase, info):
+        if phase == "stop":
+            passes.append(info["generation"])
+    was = gc.isenabled()
+    gc.callbacks.append(seen)
+    try:
+        deferred = Deferred()
+        deferred.start()
+        for _ in range(100_000):        # a job: cycles enough for two passes at tune()'s thresholds
+            a = []
+            a.append(a)
+        last = _Cycle()
+        last.me, last = last, weakref.ref(last)
+        assert passes == [] and last() is not None
+        deferred.idle()
+        assert passes == [0] and last() is None
+        for _ in range(MIDDLE * OLD - 1):
+            deferred.idle()
+        assert passes.count(1) == OLD - 1 and passes.count(2) == 1 and passes[MIDDLE - 1] == 1 and passes[-1] == 2
+    finally:
+        gc.callbacks.remove(seen)
+        if was:
+            gc.enable()
+
+
+class _Cycle:
+    me = None

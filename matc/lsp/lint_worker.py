@@ -195,6 +195,7 @@ def main() -> None:
     from matc.system import collector
     _warm_up()      # before tune(): what it loads is left out of collections
     collector.tune()
+    passes = collector.Deferred().start()
     # replies on a handle of their own; anything printed by accident goes to standard error
     out = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
     sys.stdout = sys.stderr
@@ -233,6 +234,7 @@ def main() -> None:
             out.flush()
         except OSError:         # the server is gone
             break
+        passes.idle()           # after the reply, not before it
 
 
 if __name__ == "__main__":

@@ -40,3 +40,27 @@ def freeze_loaded() -> None:
     nor (touching each object's header) copy the pages they share."""
     if gc.get_freeze_count():
         gc.freeze()
+
+
+class Deferred:
+    """A process's passes made between its jobs, not in them (the language
+    server's lint processes: a pass in a job is on the way to its reply,
+    and a pass of the oldest generation walks every document kept, ~1 s for
+    three 5,000-line ones).  From start() no pass is made but those idle()
+    makes: the youngest generation after each job, the middle one every
+    MIDDLE jobs and the oldest every MIDDLE * OLD, as the thresholds tune()
+    sets would.  The front end makes no cyclic garbage (tests/test_collector.py):
+    what a job leaves waits one job at most, and a 5,000-line file's lint
+    takes 0.03 s less."""
+
+    def __init__(self):
+        self.jobs = 0
+
+    def start(self) -> "Deferred":
+        gc.disable()
+        return self
+
+    def idle(self) -> None:
+        """The pass due after a job, when the process has nothing to do."""
+        self.jobs += 1
+        gc.collect(2 if self.jobs % (MIDDLE * OLD) == 0 else 1 if self.jobs % MIDDLE == 0 else 0)
