@@ -776,3 +776,35 @@ async def test_two_lint_requests_do_not_see_each_other_s_state(tmp_path):
         return a, b
     a, b = Context().run(requests)
     assert [d.code for d in a] == ["E104"] and b == []
+
+
+@pytest.mark.slow
+async def test_a_big_document_linted_in_shares_is_matc_lints_and_fmts_and_after_a_syntax_error_too(client, workdir):
+    """Over matc.lsp.linting.SPLIT_MIN_CHARS: opened, formatted and edited in
+    a share a lint process; then a syntax error, and it is linted whole."""
+    from matc.lsp.linting import SPLIT_MIN_CHARS
+    path = workdir / "big.mat"
+    text = 'import "lib.mat"\n\n' + "".join(
+        f"# on m{i}\nmaterial m{i} {{\n    a = tint(rgb({i % 10} / 10, 0.5, 1), 0.5)\n    u{i} = 1\n"
+        f"    output color(front: a{f' * nope{i}' if i % 97 == 5 else ''})\n}}\n\n" for i in range(500))
+    # one to lay out in each half
+    text = text.replace("    u7 = 1", "    u7=1").replace("    u450 = 1", "u450  =   1").rstrip("\n") + "\n"
+    assert len(text) >= SPLIT_MIN_CHARS
+    doc = uri(path)
+
+    def seen(got):
+        return [(d.code, d.message, d.range.start.line, d.range.start.character) for d in got]
+    assert seen(await open_doc(client, path, text)) == lint_codes(text, path)
+    edits = await client.text_document_formatting_async(T.DocumentFormattingParams(
+        T.TextDocumentIdentifier(doc), T.FormattingOptions(4, True)))
+    assert _applied(text, edits) == format_source(text, str(path)) and len(edits) == 2
+    line = text.split("\n").index("material m250 {")
+    edit(client, doc, 2, (line + 1, 0), (line + 1, 0), "    extra = nope\n")
+    text = text.replace("material m250 {\n", "material m250 {\n    extra = nope\n")
+    assert seen(await diagnostics(client, doc, 2)) == lint_codes(text, path)
+    line = text.split("\n").index("material m400 {")
+    edit(client, doc, 3, (line + 1, 0), (line + 1, 0), "    broken = (\n")
+    text = text.replace("material m400 {\n", "material m400 {\n    broken = (\n")
+    got = seen(await diagnostics(client, doc, 3))
+    assert got == lint_codes(text, path) and "E100" in {c for c, *_ in got}
+    client.text_document_did_close(T.DidCloseTextDocumentParams(T.TextDocumentIdentifier(doc)))
