@@ -40,6 +40,9 @@ _REPLY_LIMIT = 1 << 30
 STOP_S = 2.0
 
 
+#: The processes started before the first lint (each one's memory is a
+#: parser, the passes and what it keeps of the documents it linted).
+WARM = 2
 #: A document of this many characters or more is linted in shares at its open (Linters._sharers).
 SPLIT_MIN_CHARS = 40_000
 _MATERIAL_NAME = re.compile(r"^material\b[ \t]*([A-Za-z_][A-Za-z0-9_]*)?", re.M)
@@ -128,9 +131,10 @@ class Linters:
             stdout=asyncio.subprocess.PIPE, limit=_REPLY_LIMIT)
 
     async def warm(self):
-        """Start the processes before the first lint needs them (a big
-        document's open is linted on all of them: see _sharers)."""
-        while len(self.workers) < self.size:
+        """Start WARM processes before the first lint needs them (a big
+        document's open is linted in shares on those free: see _sharers);
+        more are started as lints need them."""
+        while len(self.workers) < min(self.size, WARM):
             try:
                 self.workers.append(_Worker(await self._start()))
             except OSError as e:
