@@ -123,8 +123,9 @@ def test_freeze_loaded_freezes_only_what_a_tuned_process_loaded():
 
 def test_a_deferring_process_collects_between_its_jobs_never_in_one():
     """collector.Deferred (the lint processes'): no pass however much a job
-    makes; after it, the generation CPython's cadence at tune()'s thresholds
-    would reach, and the cycles the job left are freed then."""
+    makes, nor as it is answered; while the process waits, the generation
+    CPython's cadence at tune()'s thresholds would reach, and the cycles the
+    job left are freed then."""
     from matc.system.collector import MIDDLE, OLD, Deferred
     passes = []
 
@@ -142,8 +143,10 @@ def test_a_deferring_process_collects_between_its_jobs_never_in_one():
         last = _Cycle()
         last.me, last = last, weakref.ref(last)
         assert passes == [] and last() is not None
+        deferred.done()                 # answered: the pass waits for a pause
+        assert passes == [] and deferred.due
         deferred.idle()
-        assert passes == [0] and last() is None
+        assert passes == [0] and last() is None and not deferred.due
         for _ in range(MIDDLE * OLD - 1):
             deferred.idle()
         assert passes.count(1) == OLD - 1 and passes.count(2) == 1 and passes[MIDDLE - 1] == 1 and passes[-1] == 2

@@ -175,6 +175,18 @@ def _forget(path: str, session, pieces, texts) -> None:
         texts.forget(key)
 
 
+def _next_job(jobs, passes):
+    """The next job (None: no more), the collector's pass made while none comes (matc.system.collector.Deferred)."""
+    import queue
+    from matc.system.collector import IDLE_S
+    while passes.due:
+        try:
+            return jobs.get(timeout=IDLE_S)
+        except queue.Empty:
+            passes.idle()
+    return jobs.get()
+
+
 def main() -> None:
     """Jobs, one JSON line each: {"id", "text", "path"} is answered with
     {"id", "diagnostics": the JSON text of each one's encode} (or {"id",
@@ -221,7 +233,7 @@ def main() -> None:
             jobs.put(None)
     reading = threading.Thread(target=read, daemon=True, name="matc-lint-read")
     reading.start()
-    while (job := jobs.get()) is not None:
+    while (job := _next_job(jobs, passes)) is not None:
         if "forget" in job:
             _forget(job["forget"], session, pieces, texts)
             continue
@@ -234,7 +246,7 @@ def main() -> None:
             out.flush()
         except OSError:         # the server is gone
             break
-        passes.idle()           # after the reply, not before it
+        passes.done()
 
 
 if __name__ == "__main__":

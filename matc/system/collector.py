@@ -43,24 +43,40 @@ def freeze_loaded() -> None:
 
 
 class Deferred:
-    """A process's passes made between its jobs, not in them (the language
-    server's lint processes: a pass in a job is on the way to its reply,
-    and a pass of the oldest generation walks every document kept, ~1 s for
-    three 5,000-line ones).  From start() no pass is made but those idle()
-    makes: the youngest generation after each job, the middle one every
-    MIDDLE jobs and the oldest every MIDDLE * OLD, as the thresholds tune()
-    sets would.  The front end makes no cyclic garbage (tests/test_collector.py):
-    what a job leaves waits one job at most, and a 5,000-line file's lint
-    takes 0.03 s less."""
+    """A process's passes made while it waits for work, not in a job (the
+    language server's lint processes: a pass in a job is on the way to its
+    reply, and one of the oldest generation walks every document kept, ~1 s
+    for three 5,000-line ones), nor right after one (a hover or a format
+    comes right after an edit's lint, and would wait for it).  From start()
+    no pass is made but those idle() makes, once IDLE_S passed without a job:
+    the youngest generation, the middle one every MIDDLE times and the oldest
+    every MIDDLE * OLD, as tune()'s thresholds would; and after a job once
+    FORCE_AT objects were made since the last pass, waiting or not.  The
+    front end makes no cyclic garbage (tests/test_collector.py): a
+    5,000-line file's lint takes 0.03 s less."""
 
     def __init__(self):
-        self.jobs = 0
+        self.passes = 0
+        self.due = False        # a job ran since the last pass
 
     def start(self) -> "Deferred":
         gc.disable()
         return self
 
+    def done(self) -> None:
+        """A job was answered."""
+        self.due = True
+        if gc.get_count()[0] >= FORCE_AT:
+            self.idle()
+
     def idle(self) -> None:
-        """The pass due after a job, when the process has nothing to do."""
-        self.jobs += 1
-        gc.collect(2 if self.jobs % (MIDDLE * OLD) == 0 else 1 if self.jobs % MIDDLE == 0 else 0)
+        """The pass due (the process has nothing to do)."""
+        self.passes += 1
+        self.due = False
+        gc.collect(2 if self.passes % (MIDDLE * OLD) == 0 else 1 if self.passes % MIDDLE == 0 else 0)
+
+
+#: Seconds without a job before a Deferred process makes its pass.
+IDLE_S = 1.0
+#: Objects made since the last pass past which a Deferred process makes one anyway.
+FORCE_AT = 2_000_000
