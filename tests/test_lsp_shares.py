@@ -73,6 +73,24 @@ def test_the_shares_merged_are_the_whole_files_lint(doc, n):
     assert merged(parts) == whole
 
 
+@pytest.mark.parametrize("errors", [False, True])
+def test_suppressions_are_used_or_unused_as_in_the_whole_file(doc, errors):
+    """A suppression used in one share is unused in the others (W990 there),
+    and a file with errors in one share tells none (W990 is not said there)."""
+    text = generated(60).replace("import \"broken.mat\"\n", "").replace('import "unused.mat"\n', "")
+    text = text.replace("tint(x, c) = x + c", "tint2(x, c) = x + c")
+    # errors in the last share alone: the others have none, and would tell their unused suppressions
+    text = "\n".join(x for x in text.split("\n") if "nope" not in x or (errors and "nope49" in x))
+    text = text.replace("    u3 = n * 2", "    u3 = n * 2  # matc: ignore[W401]")           # used, first share
+    text = text.replace("    u52 = n * 2", "    u52 = n * 2  # matc: ignore[W401, W402]")   # W402 unused, last
+    text = text.replace("material m30 {", "material m30 {  # matc: ignore[W404]")          # unused, middle
+    whole = lint_worker.lint(text, doc)
+    assert ("E104" in {d.code for d in whole}) == errors
+    assert sum(d.code == "W990" for d in whole) == (0 if errors else 2)
+    for n in (2, 3):
+        assert merged(shares(text, doc, n)) == whole
+
+
 def test_an_edit_lints_each_share_from_what_it_kept_and_a_syntax_error_parses_whole(doc):
     text = generated(60)
     sessions = [Session(), Session()]

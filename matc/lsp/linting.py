@@ -59,19 +59,27 @@ def shareable(text: str, path: str) -> bool:
     return "" not in names and len(set(names)) == len(names)
 
 
+#: What the whole file's lint reports only where each share's does: an
+#: import that no material uses (W408); a suppression that hides nothing,
+#: which is not told in a file with errors (W990, matc.project.suppress).
+_EVERY_SHARES = frozenset({"W408", "W990"})
+
+
 def merged(parts: list) -> list:
     """One lint's diagnostics from those of its shares ((in the file, on its
     imports) each, as matc.lsp.lint_worker.lint_parts gives them): what
-    every share reports once (its functions', its imports'), an import
-    unused only where no share uses it (W408), in matc lint's order."""
+    every share reports once (its functions', its imports'), an unused
+    import or suppression only where every share reports it (_EVERY_SHARES),
+    in matc lint's order."""
     from matc.diagnostics import Diagnostic
     n = len(parts)
-    unused = collections.Counter((d.code, d.message, d.span) for here, _ in parts for d in here if d.code == "W408")
+    unused = collections.Counter((d.code, d.message, d.span) for here, _ in parts for d in here
+                                 if d.code in _EVERY_SHARES)
     here, seen = [], set()
     for got, _ in parts:
         for d in got:
             k = (d.code, d.message, d.span)
-            if k not in seen and (d.code != "W408" or unused[k] == n):
+            if k not in seen and (d.code not in _EVERY_SHARES or unused[k] == n):
                 seen.add(k)
                 here.append(d)
     elsewhere, seen = [], set()
