@@ -130,6 +130,22 @@ def test_the_shares_pieces_laid_out_are_the_whole_files_layout(text, n):
                       ChunkCache(), None, None, (0, n))
 
 
+@pytest.mark.parametrize("odd", ["fn", "material"])
+def test_a_declaration_not_at_a_lines_start_is_linted_whole(doc, odd):
+    """An indented function is in the chunk of the material before it (the
+    other shares would miss it), an indented material in a function's (each
+    share would lower it): no share is parsed apart."""
+    text = generated(60)
+    if odd == "fn":
+        text = text.replace("material m41 {", "  fn late(x) = x\nmaterial m41 {", 1)
+        text = text.replace("    output color(front: tint(n, rgb(0 / 10", "    output color(front: late(n) * tint(n, rgb(0 / 10", 1)
+    else:
+        text = text.replace("fn odd(x) = x / 0", "fn odd(x) = x / 0\n  material early {}", 1)
+    assert len(lint_worker.lint(text, doc)) > 10        # it lints
+    with pytest.raises(Unshared):
+        shares(text, doc, 2)
+
+
 def test_a_material_name_defined_twice_or_not_found_is_linted_whole():
     assert shareable("material a {}\nmaterial b {}\n", "x.mat")
     assert not shareable("material a {}\nmaterial a {}\n", "x.mat")

@@ -188,10 +188,20 @@ def _share_pieces(text, path, cache: ChunkCache, bounds, lines, share, around: b
             cache.keep(path, lines[i], chunk)
             continue
         alone = cache.piece(path, lines[i], chunk)
-        if not alone.parsed or alone.diagnostics:
+        if not alone.parsed or alone.diagnostics or not _one_kind(chunk, alone.items):
             raise Unshared()
         out.append(alone)
     return out
+
+
+def _one_kind(chunk: str, items) -> bool:
+    """Whether a chunk holds what share_of takes it for: a material chunk
+    that one material, any other no material (a declaration not at a line's
+    start is in the chunk before it: a function there would be missed by the
+    other shares, a material lowered by each)."""
+    if chunk.startswith("material"):
+        return len(items) == 1 and isinstance(items[0], A.MaterialDecl)
+    return not any(isinstance(x, A.MaterialDecl) for x in items)
 
 
 def _resync(text, path, cache: ChunkCache, bounds, lines, i: int) -> int:
