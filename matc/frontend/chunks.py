@@ -93,15 +93,47 @@ class ChunkCache:
         now.setdefault(text, {})[line] = got
         return got
 
+    def keep(self, path: str, line: int, text: str):
+        """A chunk another process parses (a share of the file, see
+        parse_share): its parse, where one is kept, stays kept (moved to
+        ``line`` where it was elsewhere); none is made."""
+        if text in self._now.get(path, {}) or text in self._before.get(path, {}):
+            self.piece(path, line, text)
+
     def forget(self, path: str):
         self._now.pop(path, None)
         self._before.pop(path, None)
 
 
-def parse_chunked(text: str, path: str, cache: ChunkCache) -> tuple[Optional[A.Module], list]:
-    """parse(text, path), from the chunks' parses kept in ``cache``."""
+class Unshared(Exception):
+    """A share of the file cannot be parsed apart from the rest (a chunk of
+    it has a syntax error, whose recovery may read on into the next chunks):
+    the whole file must be parsed in one process."""
+
+
+def owner(text: str, start: int, n: int) -> int:
+    """The share (of n) whose part of the text, cut in n equal parts, the
+    offset ``start`` falls in."""
+    return min(n - 1, n * start // max(1, len(text)))
+
+
+def share_of(text: str, start: int, share: tuple[int, int]) -> bool:
+    """Whether the chunk at offset ``start`` is in share ``share`` = (k, n) of
+    the file: every chunk that is no material is in every share (each share
+    needs the file's functions and imports); a material is in its owner's."""
+    return not text.startswith("material", start) or owner(text, start, share[1]) == share[0]
+
+
+def parse_chunked(text: str, path: str, cache: ChunkCache, share: Optional[tuple[int, int]] = None,
+                  around: bool = False) -> tuple[Optional[A.Module], list]:
+    """parse(text, path), from the chunks' parses kept in ``cache``; with
+    ``share`` (k, n), only the declarations of that share (share_of): the
+    materials of the others are left out, not parsed (and Unshared raised
+    where a chunk of the share has a syntax error); ``around``: and the
+    chunks either side of each chunk its owner (owner) (its layout reads
+    where the declarations before and after it end: format_pieces)."""
     starts = chunk_starts(text)
-    if len(starts) < 2:
+    if len(starts) < 2 and share is None:
         return parse(text, path)
     bounds = starts + [len(text)]
     lines = [1]
@@ -110,7 +142,8 @@ def parse_chunked(text: str, path: str, cache: ChunkCache) -> tuple[Optional[A.M
     cache.begin(path)
     finished = False
     try:
-        pieces = _pieces(text, path, cache, bounds, lines)
+        pieces = _pieces(text, path, cache, bounds, lines) if share is None else \
+            _share_pieces(text, path, cache, bounds, lines, share, around)
         finished = True
     finally:
         cache.end(path, finished)
@@ -142,6 +175,33 @@ def _pieces(text, path, cache: ChunkCache, bounds, lines) -> Optional[list[Piece
         out.append(joint)
         i = j
     return out
+
+
+def _share_pieces(text, path, cache: ChunkCache, bounds, lines, share, around: bool) -> list[Piece]:
+    """The pieces of the share's chunks, each parsed alone (the parse of the
+    whole file's where each parses cleanly: see the module's docstring)."""
+    out, n = [], len(bounds) - 1
+    owned = [owner(text, b, share[1]) == share[0] for b in bounds[:-1]] if around else None
+    for i in range(n):
+        chunk = text[bounds[i]:bounds[i + 1]]
+        if not share_of(text, bounds[i], share) and not (around and any(owned[max(0, i - 1):i + 2])):
+            cache.keep(path, lines[i], chunk)
+            continue
+        alone = cache.piece(path, lines[i], chunk)
+        if not alone.parsed or alone.diagnostics or not _one_kind(chunk, alone.items):
+            raise Unshared()
+        out.append(alone)
+    return out
+
+
+def _one_kind(chunk: str, items) -> bool:
+    """Whether a chunk holds what share_of takes it for: a material chunk
+    that one material, any other no material (a declaration not at a line's
+    start is in the chunk before it: a function there would be missed by the
+    other shares, a material lowered by each)."""
+    if chunk.startswith("material"):
+        return len(items) == 1 and isinstance(items[0], A.MaterialDecl)
+    return not any(isinstance(x, A.MaterialDecl) for x in items)
 
 
 def _resync(text, path, cache: ChunkCache, bounds, lines, i: int) -> int:

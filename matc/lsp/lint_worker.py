@@ -43,13 +43,20 @@ def decode(v: dict) -> Diagnostic:
 def lint(text: str, path: str) -> list:
     """matc lint's diagnostics of the text; one in an imported file is shown
     on the import that reads it (its message says where, a note points there)."""
+    here, elsewhere = lint_parts(text, path)
+    return here + elsewhere
+
+
+def lint_parts(text: str, path: str) -> tuple[list, list]:
+    """lint's diagnostics in two lists: those in the file, in matc lint's
+    order, and those shown on its imports, in the order of where they are."""
     from matc import api
     from matc.system.inputs import Source
     res = api.lint(Source(text, path))
     here, elsewhere = [], []
     for d in res.diagnostics:       # one pass: a 100,000-finding file is linted in linear time
         (here if d.span is None or d.span.file == path else elsewhere).append(d)
-    return here + _on_imports(elsewhere, text, path) if elsewhere else here
+    return here, _on_imports(elsewhere, text, path) if elsewhere else []
 
 
 def _on_imports(diags, text: str, path: str) -> list:
@@ -79,22 +86,27 @@ def _on_imports(diags, text: str, path: str) -> list:
     return out
 
 
-def laid_out(text: str, path: str, chunks, cache, lines) -> list:
+def laid_out(text: str, path: str, chunks, cache, lines, share=None) -> list:
     """[first line, last line, what matc fmt's layout of the whole text makes
     of those lines] of each declaration's piece, or of those with a line in
     ``lines`` (first, last: 1-based; None: all), matc.frontend.format_pieces;
     None where the text does not parse (matc fmt leaves it as it is).  The
     parse is the one the last lint of the text made (``chunks``, the
-    session's), not made again: it was 40 % of a formatting request."""
+    session's), not made again: it was 40 % of a formatting request.
+    ``share`` (k, n): the pieces of that share's declarations alone
+    (matc.frontend.format_pieces), from the parse of its lints of the text."""
     from matc.diagnostics import MatcError
     from matc.frontend.format_pieces import format_pieces
     try:
-        got = format_pieces(text, path, chunks, cache, tuple(lines) if lines else None)
+        got = format_pieces(text, path, chunks, cache, tuple(lines) if lines else None,
+                            tuple(share) if share else None)
     except MatcError:
         return None
     return [[p.first_line, p.last_line, new] for p, new in got]
 
 
+#: The most shares a document is linted in (matc.lsp.linting._sharers; see _share_answer).
+MAX_SHARES = 8
 #: What a process lints once before its first job (see _warm_up).
 _WARM_UP = ('fn tint(x, c) = x * c\nmaterial warm_up {\n    uv = geometry("map_u", "map_v", "")\n'
             '    n = noise(perlin, uv * 8)\n    b = tint(n, rgb(1 / 10, 0.5, 0.25))\n'
@@ -116,6 +128,7 @@ def _warm_up() -> None:
 
 def _answer(job: dict, session, pieces, texts, cancelled: bool) -> dict:
     """The reply to a lint or format job (see main), done in the session."""
+    from matc.frontend.chunks import Unshared
     from matc.frontend.incremental import Cancelled
     job_id = job.get("id")
     try:
@@ -124,15 +137,54 @@ def _answer(job: dict, session, pieces, texts, cancelled: bool) -> dict:
                 session.cancel()
             if "format" in job:
                 return {"id": job_id, "pieces": laid_out(job["text"], job["path"], session.chunks, pieces,
-                                                         job["format"])}
+                                                         job["format"], job.get("share"))}
+            if "share" in job:
+                return _share_answer(job, session, texts)
             # each finding's JSON text (matc.lsp.linting reads them back), kept by the finding
             return {"id": job_id, "diagnostics": texts.of(job["path"], lint(job["text"], job["path"]),
                                                           lambda d: json.dumps(encode(d)))}
     except Cancelled:
         return {"id": job_id, "cancelled": True}
+    except Unshared:
+        return {"id": job_id, "unshared": True}
     except Exception as e:          # said to the server, which logs it; the process goes on
         import traceback
         return {"id": job_id, "error": f"{type(e).__name__}: {e}", "trace": traceback.format_exc()}
+
+
+def _share_answer(job: dict, session, texts) -> dict:
+    """The reply to a lint of one share of a text (matc.frontend.chunks.share_of):
+    its findings as a lint job's, the first ``here`` of them in the file (see
+    lint_parts); matc.lsp.linting merges the shares'."""
+    k, n = job["share"]
+    path = job["path"]
+    session.share = (path, k, n)
+    try:
+        here, elsewhere = lint_parts(job["text"], path)
+    finally:
+        session.share = None
+    return {"id": job["id"], "here": len(here),
+            "diagnostics": texts.of(f"{path}\0{k}", here + elsewhere, lambda d: json.dumps(encode(d)))}
+
+
+def _forget(path: str, session, pieces, texts) -> None:
+    """Drop what is kept of a closed document (its shares' findings too)."""
+    session.forget(path)
+    pieces.forget(path)
+    for key in (path, *(f"{path}\0{k}" for k in range(MAX_SHARES))):
+        texts.forget(key)
+
+
+def _next_job(jobs, passes):
+    """The next job (None: no more), the collector's pass made while none comes (matc.system.collector.Deferred)."""
+    import queue
+    from matc.system.collector import IDLE_S
+    while passes.due:
+        try:
+            return jobs.get(timeout=IDLE_S)
+        except queue.Empty:
+            passes.idle()
+    return jobs.get()
 
 
 def main() -> None:
@@ -141,9 +193,11 @@ def main() -> None:
     "error"}, or {"id", "cancelled": true} when {"cancel": id} came before
     it was done); {"id", "text", "path",
     "format": lines or null} with {"id", "pieces"} (see laid_out);
+    {"id", "text", "path", "share": [k, n]} lints share k of n of the text
+    (_share_answer; with "format", lays out that share's pieces), or answers
+    {"id", "unshared": true} where the share cannot be done apart;
     {"forget": path} drops what is kept of a closed document and is not
-    answered.  What is kept between
-    jobs (matc.frontend.incremental.Session) makes a lint after an edit
+    answered.  What is kept between jobs (matc.frontend.incremental.Session) makes a lint after an edit
     re-parse and re-lint only what the edit touched."""
     import queue
     import threading
@@ -153,6 +207,7 @@ def main() -> None:
     from matc.system import collector
     _warm_up()      # before tune(): what it loads is left out of collections
     collector.tune()
+    passes = collector.Deferred().start()
     # replies on a handle of their own; anything printed by accident goes to standard error
     out = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
     sys.stdout = sys.stderr
@@ -178,11 +233,9 @@ def main() -> None:
             jobs.put(None)
     reading = threading.Thread(target=read, daemon=True, name="matc-lint-read")
     reading.start()
-    while (job := jobs.get()) is not None:
+    while (job := _next_job(jobs, passes)) is not None:
         if "forget" in job:
-            session.forget(job["forget"])
-            pieces.forget(job["forget"])
-            texts.forget(job["forget"])
+            _forget(job["forget"], session, pieces, texts)
             continue
         running[0] = job_id = job.get("id")
         reply = _answer(job, session, pieces, texts, job_id in cancelled or not reading.is_alive())
@@ -193,6 +246,7 @@ def main() -> None:
             out.flush()
         except OSError:         # the server is gone
             break
+        passes.done()
 
 
 if __name__ == "__main__":
