@@ -456,31 +456,53 @@ def replaced(frag: Fragment, **changes) -> Fragment:
 
 
 
+_PACK_D = struct.Struct("<d").pack
+_UNPACK_Q = struct.Struct("<q").unpack
+
+
 def float_bits(x: float) -> int:
     """``x``'s bit pattern as fragment_key compares numbers; every NaN is one
     value (NaN payloads carry no meaning in materials)."""
     if x != x:
         return -1
-    return struct.unpack("<q", struct.pack("<d", x))[0]
+    return _UNPACK_Q(_PACK_D(x))[0]
+
+
+_PLAIN_FIELD, _LINK_FIELD, _REAL_FIELD, _MATRIX_FIELD, _RAMP_FIELD = range(5)
+_FIELD_CODES = {REF: _LINK_FIELD, REAL: _REAL_FIELD, MATRIX16: _MATRIX_FIELD, RAMP_POINTS: _RAMP_FIELD}
+_KEY_PLANS: dict[type, tuple] = {}
+
+
+def _key_plan(cls: type) -> tuple:
+    """(the wire fields' names, the positions of those fragment_key rewrites
+    with their codes): read once per class, as every key of a 100,000-fragment
+    graph asks the same."""
+    names = tuple(wf.name for wf in wire_fields(cls))
+    special = tuple((i, _FIELD_CODES[wf.kind]) for i, wf in enumerate(wire_fields(cls)) if wf.kind in _FIELD_CODES)
+    _KEY_PLANS[cls] = plan = (names, special)
+    return plan
 
 
 def fragment_key(frag: Fragment, with_links: bool = True) -> tuple:
     """A hashable identity of what ``frag`` computes: floats by bit pattern, so that
     -0.0 and 0.0 stay apart and NaN equals NaN.  ``with_links=False``: its
     links only as set or not (what they read is the caller's to add)."""
-    out: list = [frag.TYPE]
-    for wf in wire_fields(frag):
-        v = getattr(frag, wf.name)
-        if wf.kind == REF and not with_links:
-            out.append(v is None)
-        elif wf.kind == REAL:
-            out.append(float_bits(v))
-        elif wf.kind == MATRIX16:
-            out.append(tuple(float_bits(x) for x in v))
-        elif wf.kind == RAMP_POINTS:
-            out.append(tuple((float_bits(p.pos), float_bits(p.red), float_bits(p.green), float_bits(p.blue)) for p in v))
+    plan = _KEY_PLANS.get(frag.__class__) or _key_plan(frag.__class__)
+    d = frag.__dict__
+    out = [frag.TYPE]
+    out += [d[name] for name in plan[0]]
+    for i, code in plan[1]:
+        v = out[i + 1]
+        if code == _REAL_FIELD:
+            out[i + 1] = -1 if v != v else _UNPACK_Q(_PACK_D(v))[0]
+        elif code == _LINK_FIELD:
+            if not with_links:
+                out[i + 1] = v is None
+        elif code == _MATRIX_FIELD:
+            out[i + 1] = tuple([float_bits(x) for x in v])
         else:
-            out.append(v)
+            out[i + 1] = tuple([(float_bits(p.pos), float_bits(p.red), float_bits(p.green), float_bits(p.blue))
+                                for p in v])
     return tuple(out)
 
 

@@ -244,7 +244,8 @@ def _signature(f) -> tuple:
     return fragment_key(f, with_links=False)
 
 
-_DANGLING = "dangling"
+#: A link naming no fragment of its graph; nodes are numbered from 0.
+_DANGLING = -1
 
 
 def same_graph(a: Material, b: Material) -> bool:
@@ -263,31 +264,37 @@ def same_graph(a: Material, b: Material) -> bool:
         return False
     if _same_in_order(fa, fb):
         return True
-    nodes = [("a", i) for i in fa] + [("b", i) for i in fb]
-    frag = {("a", i): f for i, f in fa.items()} | {("b", i): f for i, f in fb.items()}
-    graph = {"a": fa, "b": fb}
-    tgt = {}
-    for n in nodes:
-        g = n[0]
-        f = frag[n]
-        out = []
-        for name in link_fields(f):
-            r = getattr(f, name)
-            out.append(None if r is None else ((g, r) if r in graph[g] else _DANGLING))
-        tgt[n] = out
-    succ = {n: [t for t in tgt[n] if t is not None and t != _DANGLING] for n in nodes}
+    # Both graphs' fragments as one list of nodes, a's first: node k is a's
+    # k-th fragment, node len(fa) + k b's (ints hash in a fraction of the time
+    # ("a", id) pairs did, and 100,000-fragment graphs are looked up millions of times).
+    na = len(fa)
+    frag = [*fa.values(), *fb.values()]
+    node_a = {i: k for k, i in enumerate(fa)}
+    node_b = {i: na + k for k, i in enumerate(fb)}
+    tgt = [_targets(f, node_a if k < na else node_b) for k, f in enumerate(frag)]
+    succ = {n: [t for t in ts if t is not None and t != _DANGLING] for n, ts in enumerate(tgt)}
     comps = strongly_connected(succ)
     color = _colors(comps, succ, frag, tgt)
     count: dict = {}
-    for n in nodes:
-        k = (n[0], color[n])
+    for n, c in enumerate(color):
+        k = (n < na, c)
         count[k] = count.get(k, 0) + 1
-    if any(count.get(("b", c), 0) != v for (g, c), v in count.items() if g == "a"):
+    if any(count.get((False, c), 0) != v for (in_a, c), v in count.items() if in_a):
         return False
-    mapping = _paired(comps, color, tgt)
+    mapping = _paired(comps, color, tgt, na)
     if mapping is not None and _is_isomorphism(mapping, color, tgt):
         return True
-    return _search(nodes, color, tgt)
+    return _search(na, color, tgt)
+
+
+def _targets(f, node: dict) -> list:
+    """The nodes ``f``'s link fields name, field by field: None where unset,
+    _DANGLING where the id is no fragment of its graph."""
+    out = []
+    for name in link_fields(f):
+        r = getattr(f, name)
+        out.append(None if r is None else node.get(r, _DANGLING))
+    return out
 
 
 def _same_in_order(fa: dict, fb: dict) -> bool:
@@ -326,13 +333,13 @@ def _links_paired(f: Fragment, g: Fragment, pairs: dict) -> bool:
     return True
 
 
-def _colors(comps, succ, frag, tgt) -> dict:
-    """Colours that every isomorphism keeps.  Down: a fragment's fields and its
-    inputs' colours, link by link; one strongly connected component at a time,
-    inputs first, so an acyclic graph is coloured in one pass however deep it
-    is, and only the members of a cycle are refined round by round among
-    themselves.  Up: the down colour and the colours of the fragment's readers
-    (by field), readers first."""
+def _colors(comps, succ, frag, tgt) -> list:
+    """Colours that every isomorphism keeps, node by node.  Down: a fragment's
+    fields and its inputs' colours, link by link; one strongly connected
+    component at a time, inputs first, so an acyclic graph is coloured in one
+    pass however deep it is, and only the members of a cycle are refined round
+    by round among themselves.  Up: the down colour and the colours of the
+    fragment's readers (by field), readers first."""
     intern: dict = {}
     down: dict = {}
 
@@ -342,7 +349,7 @@ def _colors(comps, succ, frag, tgt) -> dict:
 
     for comp in comps:
         n = comp[0]
-        if not has_cycle(comp, succ):
+        if len(comp) == 1 and n not in succ[n]:         # not has_cycle: no cycle through n
             down[n] = intern.setdefault(("dag", _signature(frag[n]), key(n, None)), len(intern))
             continue
         local = {n: intern.setdefault(("s", _signature(frag[n])), len(intern)) for n in comp}
@@ -353,14 +360,10 @@ def _colors(comps, succ, frag, tgt) -> dict:
             if stable:
                 break
         down.update(local)
-    readers: dict = {n: [] for n in tgt}
-    for n, ts in tgt.items():
-        for k, t in enumerate(ts):
-            if t is not None and t != _DANGLING:
-                readers[t].append((n, k))
-    up: dict = {}
+    readers = _readers(tgt)
+    up: list = [None] * len(tgt)
     for comp in reversed(comps):
-        inside = set(comp)
+        inside = set(comp) if len(comp) > 1 else comp
         for n in comp:
             # Readers in n's own component are not coloured yet: their down colour.
             seen = sorted((("d", down[u]) if u in inside else ("u", up[u]), k) for u, k in readers[n])
@@ -368,19 +371,30 @@ def _colors(comps, succ, frag, tgt) -> dict:
     return up
 
 
-def _paired(comps, color, tgt):
-    """A pairing of a's fragments with b's of the same colour, readers first, each
-    pairing forcing its inputs'; None where a forced pairing contradicts one made."""
+def _readers(tgt) -> list:
+    """For each node, the (reader, link position) pairs that name it."""
+    readers: list = [[] for _ in tgt]
+    for n, ts in enumerate(tgt):
+        for k, t in enumerate(ts):
+            if t is not None and t != _DANGLING:
+                readers[t].append((n, k))
+    return readers
+
+
+def _paired(comps, color, tgt, na: int):
+    """A pairing of a's fragments (the nodes under ``na``) with b's of the same
+    colour, readers first, each pairing forcing its inputs'; None where a
+    forced pairing contradicts one made."""
     free: dict = {}
     for comp in comps:
         for n in comp:
-            if n[0] == "b":
+            if n >= na:
                 free.setdefault(color[n], deque()).append(n)
     mapping: dict = {}
     used: set = set()
     for comp in reversed(comps):
         for x in comp:
-            if x[0] != "a" or x in mapping:
+            if x >= na or x in mapping:
                 continue
             pool = free.get(color[x], ())
             while pool and pool[0] in used:
@@ -406,7 +420,7 @@ def _paired(comps, color, tgt):
     return mapping
 
 
-def _is_isomorphism(mapping: dict, color: dict, tgt: dict) -> bool:
+def _is_isomorphism(mapping: dict, color: list, tgt: list) -> bool:
     if len(set(mapping.values())) != len(mapping):
         return False
     for x, y in mapping.items():
@@ -421,18 +435,14 @@ def _is_isomorphism(mapping: dict, color: dict, tgt: dict) -> bool:
     return True
 
 
-def _search(nodes, color, tgt) -> bool:
-    """The exact test: backtracking over same-coloured candidates (iterative)."""
-    readers: dict = {n: [] for n in nodes}
-    for n in nodes:
-        for k, t in enumerate(tgt[n]):
-            if t is not None and t != _DANGLING:
-                readers[t].append((n, k))
+def _search(na: int, color, tgt) -> bool:
+    """The exact test: backtracking over same-coloured candidates (iterative);
+    the nodes under ``na`` are a's."""
+    readers = _readers(tgt)
     by_color: dict = {}
-    for n in nodes:
-        if n[0] == "b":
-            by_color.setdefault(color[n], []).append(n)
-    order = [n for n in nodes if n[0] == "a"]
+    for n in range(na, len(tgt)):
+        by_color.setdefault(color[n], []).append(n)
+    order = list(range(na))
     mapping: dict = {}
     used: set = set()
 
