@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 from matc.display import json_safe
@@ -145,7 +146,18 @@ def _material_out(material: Material, spans: bool) -> dict:
     return m
 
 
+#: Printable ASCII but '"' and '\\': text json.dumps writes as it is, between quotes.
+_PLAIN_TEXT = re.compile(r'[ !#-\[\]-~]*').fullmatch
+
+
 def _scalar(v) -> str:
+    t = type(v)
+    if t is str and _PLAIN_TEXT(v):     # keys and names, mostly: no json.dumps for them
+        return f'"{v}"'
+    if t is float:
+        return repr(v)
+    if t is int:
+        return str(v)
     if isinstance(v, str):
         # printable text as it is; controls, bidi and the like as \uXXXX
         return json_safe(json.dumps(v, ensure_ascii=False))
@@ -173,12 +185,16 @@ _INLINE_DEPTH = 5
 
 def _write(v, indent: int, out: list) -> None:
     pad = "  " * (indent + 1)
-    if isinstance(v, dict) and v and not (_flat(v) and indent >= _INLINE_DEPTH):
+    if isinstance(v, dict) and v and not (indent >= _INLINE_DEPTH and _flat(v)):
         out.append("{\n")
+        last = len(v) - 1
         for i, (k, x) in enumerate(v.items()):
             out.append(f"{pad}{_scalar(k)}: ")
-            _write(x, indent + 1, out)
-            out.append(",\n" if i + 1 < len(v) else "\n")
+            if isinstance(x, (dict, list)):
+                _write(x, indent + 1, out)
+            else:                       # a scalar: _write's last case, without the call
+                out.append(_scalar(x))
+            out.append(",\n" if i < last else "\n")
         out.append("  " * indent + "}")
     elif isinstance(v, list) and v and not _flat(v):
         out.append("[\n")

@@ -593,12 +593,15 @@ def _resync(ip, tok: Token, text: str) -> bool:
 
 def _close_all(ip, at: Span) -> bool:
     """At end of file, insert closing tokens until the parse can finish."""
+    # Only what decides is asked of the table ($END, then the fillers in turn
+    # up to the first taken), not _accepts' every terminal: 60,000 unclosed
+    # brackets asked it 21 times each.
     for _ in range(2 * MAX_NESTING + 10):     # each filler closes a bracket or ends an item
-        acc = _accepts(ip)
-        if "$END" in acc:
+        choices = ip.choices()
+        if "$END" in choices and _viable(ip, ("$END",)):
             return True
         for ins in _INSERTABLE:
-            if ins in acc and ins != "COMMA":
+            if ins != "COMMA" and ins in choices and _viable(ip, (ins,)):
                 ip.feed_token(Token(ins, _FILLER.get(ins, ""), 0, at.line, at.col, at.line, at.col))
                 break
         else:
