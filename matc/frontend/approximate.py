@@ -25,7 +25,7 @@ from typing import Mapping, Optional
 
 from matc.diagnostics import Note, diag
 from matc.ir import fragments as ir
-from matc.ir.fragments import BlendType, RampChannel, RampType, Span, fragment_key
+from matc.ir.fragments import BlendType, RampChannel, RampType, Span, fragment_key, ramp_point
 
 #: The default target error of an approximation (an 8-bit channel's step is 1/255).
 DEFAULT_APPROX_ERROR = 1.0 / 1024
@@ -310,15 +310,27 @@ def _lower(p: Pending, frags: dict, arg: int, target: float, ranges, diags: list
             diags.append(diag("E120", f"{p.func}() cannot be lowered to ramps: {e}", p.span))
             return None
     kind = RampType.SMOOTH if p.func == "smoothstep" else RampType.LINEAR
-    ramps = [ir.Ramp(kind, RampChannel(c), arg,
-                     tuple(ir.RampPoint(x, *((y, y, y) if grey else tuple(y if k == c else 0.0 for k in range(3))))
-                           for x, y in part), span=p.span)
+    ramps = [ir.Ramp(kind, RampChannel(c), arg, _points(part, c, grey), span=p.span)
              for c, low in lowered.items() for part in low.chain]
     if p.func in APPROXIMATED and any(low.low != low.high for low in lowered.values()):
         diags.append(_note(p, lowered, len(ramps), target, grey))
         if fitted is not None:
             fitted.append(Fitted(p.span, p.func, max(low.error for low in lowered.values()), target, len(ramps)))
     return ramps
+
+
+def _points(part, c: int, grey: bool) -> tuple:
+    """A fitted part's (x, y) as ramp points: y in every channel where grey,
+    else in channel ``c`` and 0 in the others (a channel at a time: a generator
+    per point was most of the lowering of 2,000 calls to ramps)."""
+    point = ramp_point
+    if grey:
+        return tuple([point(x, y, y, y) for x, y in part])
+    if c == 0:
+        return tuple([point(x, y, 0.0, 0.0) for x, y in part])
+    if c == 1:
+        return tuple([point(x, 0.0, y, 0.0) for x, y in part])
+    return tuple([point(x, 0.0, 0.0, y) for x, y in part])
 
 
 def _sum_into(frags: dict, fid: int, ramps: list, name, span, next_id: int) -> int:

@@ -442,6 +442,16 @@ def relink(frag, mapping: Mapping[int, Ref]):
     return replaced(frag, **changes) if changes else frag
 
 
+def ramp_point(pos: float, red: float, green: float, blue: float) -> RampPoint:
+    """RampPoint(pos, red, green, blue) without the frozen dataclass's
+    __init__ (an object.__setattr__ a field): the same point in half the
+    time, and a material of fitted built-ins makes hundreds of thousands."""
+    p = object.__new__(RampPoint)
+    d = p.__dict__
+    d["pos"], d["red"], d["green"], d["blue"] = pos, red, green, blue
+    return p
+
+
 def replaced(frag: Fragment, **changes) -> Fragment:
     """dataclasses.replace(frag, **changes) for a fragment and names of its
     fields: a copy of its fields with ``changes`` over them, without running
