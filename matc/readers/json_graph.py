@@ -31,6 +31,7 @@ from matc.system.inputs import split_bom, without_bom
 
 MAX_DEPTH = MAX_JSON_DEPTH
 MAX_ERRORS = 100
+_SURROGATE = re.compile("[\ud800-\udfff]").search
 _SPAN_RE = re.compile(r"^(.*):(\d+):(\d+)(?:-(\d+):(\d+))?$", re.S)
 
 
@@ -46,6 +47,7 @@ class _Doc:
     """A parsed JSON text with the source range of every value and key, by pointer."""
 
     _WS = re.compile(r"[ \t\n\r]*")
+    _WS_CHARS = frozenset(" \t\n\r")
 
     def __init__(self, text: str):
         self.text = text
@@ -61,7 +63,12 @@ class _Doc:
         return v
 
     def _ws(self, i: int) -> int:
-        return self._WS.match(self.text, i).end()
+        # most values have no white space before them, in a document matc wrote
+        # (keys and values on one line): no match is run for those
+        t = self.text
+        if i < len(t) and t[i] not in self._WS_CHARS:
+            return i
+        return self._WS.match(t, i).end()
 
     def _value(self, i: int, ptr: str, depth: int):
         t = self.text
@@ -98,7 +105,7 @@ class _Doc:
             s, end = scanstring(self.text, i + 1, True)
         except json.JSONDecodeError as e:
             raise _SyntaxError(e.msg, e.pos) from None
-        if any(0xD800 <= ord(ch) <= 0xDFFF for ch in s):
+        if not s.isascii() and _SURROGATE(s):
             raise _SyntaxError("a string holds a lone surrogate escape, which is not text", i)
         return s, end
 
