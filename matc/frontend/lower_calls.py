@@ -20,6 +20,16 @@ from matc.frontend.lower_types import _DEFAULT, Builder, Env, Thunk, _Fail, _sug
 _WITH_STRINGS = frozenset(b.name for b in BUILTINS.values() if any(p.kind == "str" for p in b.params))
 
 
+def _by_name(params: tuple) -> dict:
+    """Each name and alias of ``params`` -> its parameter."""
+    by_name = {}
+    for p in params:
+        by_name[p.name] = p
+        for a in p.aliases:
+            by_name[a] = p
+    return by_name
+
+
 class CallLowering:
     """The call-lowering part of MaterialLowering (mixed into it)."""
 
@@ -114,11 +124,7 @@ class CallLowering:
         expression, whether all matched).  With ``recover``, every mismatch is
         reported and the arguments that did match are returned (a missing one
         is left out); without, the first raises _Fail."""
-        by_name = {}
-        for p in params:
-            by_name[p.name] = p
-            for a in p.aliases:
-                by_name[a] = p
+        by_name = None          # made at the first keyword: most calls have none
         out: dict = {}
         ok = True
 
@@ -142,6 +148,8 @@ class CallLowering:
                 p = params[i]
             else:
                 positional = False
+                if by_name is None:
+                    by_name = _by_name(params)
                 p = by_name.get(a.keyword)
                 if p is None:
                     hint, fix = _suggest(a.keyword, list(by_name), a.keyword_span)
