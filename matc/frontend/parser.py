@@ -667,19 +667,20 @@ class _Recovery:
         tok = e.token
         pos = tok.start_pos if tok.start_pos is not None else len(text)
         ip = e.interactive_parser
-        accepts = _accepts(ip)
         close = pos - self.last_err_pos < 3 and tok.type != "$END"
-        if not close or not self.diags:
-            self.diags.append(diag("E100", f"unexpected {_describe(tok)}{_expected(accepts)}", self.span(tok)))
+        if not close or not self.diags:     # (what it accepts is asked only for the message)
+            self.diags.append(diag("E100", f"unexpected {_describe(tok)}{_expected(_accepts(ip))}", self.span(tok)))
         self.last_err_pos = pos + len(str(tok)) if tok.type != "$END" else pos
         if tok.type == "$END":
             return _close_all(ip, self.span(tok))
         # Recovery 1: at a token that starts a binding or an item, close what is broken.
         if _resync(ip, tok, text):
             return True
-        # Recovery 2: insert the one closing token that makes the parse go on.
+        # Recovery 2: insert the one closing token that makes the parse go on
+        # (one the table takes, and then tok: what _accepts would have said of it first).
+        choices = ip.choices()
         for ins in _INSERTABLE:
-            if ins in accepts:
+            if ins in choices:
                 if _viable(ip, (ins, tok.type)):
                     ip.feed_token(Token.new_borrow_pos(ins, _FILLER.get(ins, ""), tok))
                     if tok.type == "$END":
