@@ -354,3 +354,31 @@ def test_a_base_maps_opacity_alpha_stays_linear_down_its_levels(tmp_path):
     for level in range(5):
         px = decoded(tmp_path / "BaseMap.ktx2", level)[-1]
         assert np.abs(px[..., 3].astype(int) - opacity).max() <= 2, (level, px[0, 0])
+
+
+@pytest.mark.ktx
+@pytest.mark.slow
+def test_a_build_sees_the_environment_as_it_is_when_it_runs(tmp_path, monkeypatch):
+    """A build's worker processes come from multiprocessing's forkserver, which
+    the first build of a process starts with the environment of that time: a
+    later MATC_BASIS_DIR (a library caller's, a test's) reaches the workers
+    all the same (the build hands them its environment)."""
+    needs_encoder()
+    basis = os.environ[ktx2_basis.ENV]
+    monkeypatch.delenv(ktx2_basis.ENV)
+    (tmp_path / "m").mkdir()
+    for name in ("marble", "wood"):
+        (tmp_path / "m" / f"{name}.mat").write_text((ROOT / "matc" / "data" / "stdlib_materials"
+                                                      / f"{name}.mat").read_text())
+    target = '[[build.target]]\nsources = ["m/*.mat"]\nmaps = ["color"]\nsizes = ["8"]\nformats = ["{ext}"]\n' \
+             'samples = 1\n'
+    (tmp_path / "matc.toml").write_text('[build]\nout = "t/{material}_{map}_{size}.{ext}"\n\n'
+                                        + target.replace("{ext}", "png"))
+    r = matc("build", "-j", "2", cwd=tmp_path, text=True)
+    assert r.returncode == 0, r.output
+    monkeypatch.setenv(ktx2_basis.ENV, basis)
+    (tmp_path / "matc.toml").write_text('[build]\nout = "t/{material}_{map}_{size}.{ext}"\n\n'
+                                        + target.replace("{ext}", "ktx2"))
+    r = matc("build", "-j", "2", cwd=tmp_path, text=True)
+    assert r.returncode == 0, r.output
+    assert decoded(tmp_path / "t" / "wood_color_8x8.ktx2")[0] == 4

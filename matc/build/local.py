@@ -111,13 +111,18 @@ def _pool_context():
     return None
 
 
-def _worker_start() -> None:
-    """In each worker: SIGINT is the parent's to handle (it stops the build);
+def _worker_start(environment: dict) -> None:
+    """In each worker: the build's environment as it is now (a forkserver
+    started by an earlier build of this process hands its children the
+    environment of that time: a library caller's or a test's later settings,
+    MATC_BASIS_DIR say, were missing); SIGINT is the parent's to handle (it stops the build);
     SIGTERM, the parent's way to stop a worker, still cleans up a file being written.
     The build already runs a target per core: a target's bake starts no band
     workers of its own (matc.engines.workers), which would put cores x cores
     processes on the cores."""
     import signal
+    os.environ.clear()
+    os.environ.update(environment)
     os.environ["MATC_BAKE_PROCESSES"] = "1"
     if hasattr(signal, "SIGINT"):
         signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -172,7 +177,7 @@ def run_local(targets: list[Target], root: str, jobs: int, on_made: Callable[[Ma
         return
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     pool = ProcessPoolExecutor(max_workers=min(jobs, len(targets)), mp_context=_pool_context(),
-                               initializer=_worker_start)
+                               initializer=_worker_start, initargs=(dict(os.environ),))
     try:
         pending = {pool.submit(_make_in_worker, t, root): t for t in targets}
         while pending:
