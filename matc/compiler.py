@@ -209,22 +209,19 @@ def _lint_chunk(args):
 
 
 def _lint_parallel(jobs, kind, scene, workers) -> Optional[tuple[list, list]]:
-    """Lint many files on several cores (fork: the workers inherit the built
-    parser).  None where that cannot be done here."""
-    import multiprocessing
-    try:
-        ctx = multiprocessing.get_context("fork")
-    except ValueError:
+    """Lint many files on ``workers`` cores: this process and forked ones,
+    which inherit the built parser and the jobs (matc.system.forked).  None
+    where that cannot be done here."""
+    from matc.system.forked import can_fork, run_parts
+    if not can_fork():
         return None
     _warm_up()
-    # More parts than workers, taken as each worker is free: a worker on a
-    # core another process keeps busy lints fewer files instead of holding
-    # the run up (each part reads the scene again: then one a worker).
+    # More parts than processes, taken as each is free: a process on a core
+    # another process keeps busy lints fewer files instead of holding the
+    # run up (each part reads the scene again: then one a process).
     n = workers * (LINT_PARTS_PER_WORKER if scene is None else 1)
-    try:
-        with ctx.Pool(workers) as pool:
-            parts = pool.map(_lint_chunk, [(jobs[i::n], kind, scene) for i in range(n)], chunksize=1)
-    except (OSError, RuntimeError):
+    parts = run_parts(_lint_chunk, [(jobs[i::n], kind, scene) for i in range(n)], workers)
+    if parts is None:
         return None
     out: list = [None] * len(jobs)
     for i, (_, got) in enumerate(parts):
