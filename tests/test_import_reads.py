@@ -88,8 +88,9 @@ def test_one_run_resolves_the_directories_imports_may_come_from_once(tmp_path, m
     files = [tmp_path / f"g{i}.mat" for i in range(5)]
     for f in files:
         f.write_text(USES_F)
-    resolved, real = [], loader._real
-    monkeypatch.setattr(loader, "_real", lambda p: (resolved.append(str(p)), real(p))[1])
+    from matc.system import inputs
+    resolved, real = [], inputs.real_path
+    monkeypatch.setattr(inputs, "real_path", lambda p: (resolved.append(str(p)), real(p))[1])
     with run_scope():
         assert all(_codes(f) == [] for f in files)
     assert resolved.count(str(tmp_path)) == 1 and len(resolved) == len(set(resolved))
@@ -99,7 +100,7 @@ def test_the_file_linted_is_known_by_its_real_path_also_through_links(tmp_path):
     """Its real path is what an import of it is told from: a cycle back to it
     through a linked directory or a linked name reads nothing again."""
     import os
-    from matc.frontend.loader import _real_file
+    from matc.system.inputs import real_file
     real = tmp_path / "real"
     real.mkdir()
     (real / "a.mat").write_text("fn f(x) = x\n")
@@ -108,4 +109,4 @@ def test_the_file_linted_is_known_by_its_real_path_also_through_links(tmp_path):
     for p in (real / "a.mat", tmp_path / "linked" / "a.mat", real / "b.mat", tmp_path / "linked" / "b.mat",
               Path("relative.mat"), tmp_path / "missing.mat"):
         with run_scope():
-            assert _real_file(p) == os.path.realpath(p), p
+            assert real_file(p) == os.path.realpath(p), p

@@ -298,6 +298,17 @@ def test_proc_files_are_never_read():
 
 
 @PROC
+def test_a_file_through_a_linked_directory_into_proc_is_refused_also_in_a_run(tmp_path):
+    # in a run the directory's real path is kept (matc.system.inputs.real_dir): the second read too
+    from matc.system.run_state import run_scope
+    (tmp_path / "d").symlink_to("/proc/self")
+    with run_scope():
+        for _ in range(2):
+            with pytest.raises(ReadError, match="kernel pseudo-file"):
+                read_file(str(tmp_path / "d" / "status"))
+
+
+@PROC
 @pytest.mark.parametrize("cmd", COMMANDS)
 def test_a_link_to_the_environment_is_refused_and_echoes_nothing(tmp_path, cmd):
     # A hostile repository can commit evil.mat -> /proc/self/environ; linting

@@ -27,7 +27,7 @@ from typing import Optional, Sequence
 
 from matc.diagnostics import Diagnostic, Note, dedupe, diag
 from matc.display import display, display_path, unsafe
-from matc.system.inputs import ReadError, decode_text, read_file
+from matc.system.inputs import ReadError, decode_text, read_file, real_dir, real_file, real_path
 from matc.system.run_state import current as current_run
 from matc.limits import MAX_IMPORT_NAME_CHARS, MAX_TEXT_BYTES
 from matc.report import remember_source
@@ -76,7 +76,7 @@ class _Imports:
     def __init__(self, top: str, extra: Sequence[str] = ()):
         base = Path.cwd() if top in ("<stdin>", "-") else Path(top).parent
         self.search = stdlib_dirs(extra)
-        self.roots = [r for r in (_real_dir(d) for d in [base] + self.search) if r is not None]
+        self.roots = [r for r in (real_dir(d) for d in [base] + self.search) if r is not None]
         #: what an import's resolution depends on beyond its directory and name
         self.key = (tuple(map(str, self.search)), tuple(self.roots))
         self.edges: dict[str, list[str]] = {}
@@ -94,35 +94,6 @@ class _Imports:
                 seen.add(k)
                 todo += self.edges.get(k, [])
         return seen
-
-
-def _real(p: Path) -> Optional[str]:
-    try:
-        return os.path.realpath(p)
-    except (OSError, ValueError):
-        return None
-
-
-def _real_dir(d: Path) -> Optional[str]:
-    """_real of a directory imports may come from, once per run (each of a
-    thousand files linted has the same: resolving them again was 4 % of it)."""
-    state = current_run()
-    if state is None:
-        return _real(d)
-    key = str(d)
-    if key not in state.real_dirs:
-        state.real_dirs[key] = _real(d)
-    return state.real_dirs[key]
-
-
-def _real_file(p: Path) -> Optional[str]:
-    """_real of the file linted: its directory's, kept for the run, and its
-    name where that is no symbolic link (realpath's walk of every directory
-    above it for each of a thousand files was 2 % of linting them)."""
-    if os.name != "posix" or p.name in ("", ".", "..") or "\0" in str(p) or os.path.islink(p):
-        return _real(p)
-    d = _real_dir(p.parent)
-    return os.path.join(d, p.name) if d is not None else None
 
 
 def _inside(real: str, root: str) -> bool:
@@ -156,7 +127,7 @@ def load_module(module, path: str, import_path: Sequence[str] = (), approx_error
     diags: list[Diagnostic] = list(syntax)
     scope = ModuleScope()
     graph = _Imports(path, import_path)
-    top = _real_file(Path(path)) if path not in ("<stdin>", "-") else None
+    top = real_file(path) if path not in ("<stdin>", "-") else None
     top = top or path
     graph.visited.add(top)
     imports = _collect_imports(module, path, top, scope, diags, graph)
@@ -342,7 +313,7 @@ def _lookup(name: str, importer: str, graph: _Imports) -> tuple[Optional[Path], 
             st = os.stat(p)
         except (OSError, ValueError):
             continue
-        real = _real(p)
+        real = real_path(p)
         if real is None or not graph.allowed(real):
             return None, "", (f"refusing to import \"{display(name)}\": {display_path(real or p)} is outside "
                               f"the project ({display_path(graph.roots[0]) if graph.roots else '.'}), "
