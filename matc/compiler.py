@@ -200,7 +200,7 @@ def _lint(jobs, kind, scene=None) -> tuple[list, list]:
 
 
 PARALLEL_LINT_MIN_FILES = 32   # below this, forking costs more than it saves
-LINT_PARTS_PER_WORKER = 4
+LINT_PARTS_PER_WORKER = 16   # parts of ~30 files on two cores: a process idle at the end waits ~20 ms, not ~75
 
 
 def _lint_chunk(args):
