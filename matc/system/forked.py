@@ -59,8 +59,13 @@ def run_parts(fn: Callable, parts: Sequence, processes: int) -> Optional[list]:
         raise
     finally:
         os.close(tokens)
-    for pid, r in children:
-        got.update(_collect(pid, r))
+    try:
+        while children:
+            got.update(_collect(*children[0]))
+            children.pop(0)
+    except BaseException:   # an interrupt while waiting: the others are stopped, not left behind
+        _stop(children[1:])
+        raise
     return [got[i] if i in got else fn(parts[i]) for i in range(len(parts))]
 
 
