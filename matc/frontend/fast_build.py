@@ -91,6 +91,9 @@ class _Compiled:
         self.match, self.kinds, self.keywords, self.watched_names = match, kinds, keywords, watched_names
         self.newline_types, self.states, self.start, self.end = newline_types, states, start, end
         self.match_code = match         # the match the parse's lexer runs (see _skipping)
+        #: state below * width + state -> {token type: where its run of one-child reductions ends} (_unit_chain)
+        self.chains: dict = {}
+        self.width = max(states) + 1
 
 
 def _skipping(mre, lexer, kinds):
@@ -489,13 +492,14 @@ class _Watch:
 
 
 def _run(c: _Compiled, tokens, file: str):
-    states, end_state = c.states, c.end
+    states, end_state, chains = c.states, c.end, c.chains
+    width = c.width
     top = c.start                       # the state on top of the stack
     state_stack, value_stack = [top], []
     for tok in tokens:
         kind = tok[0]
+        op = states[top].get(kind)
         while True:
-            op = states[top].get(kind)
             if op is None:
                 raise Unclean()
             if op[0] is None:           # shift
@@ -506,7 +510,20 @@ def _run(c: _Compiled, tokens, file: str):
                 value_stack.append(tok)
                 break
             size, origin, make = op
-            if make is None:            # a rule whose value is its one child: it stays where it is
+            if make is None and kind != "$END":
+                # a rule whose value is its one child: it stays where it is, and
+                # so does the state below it, so where the run of them ends
+                # (expr <- sum <- product <- unary <- atom for a number) is
+                # looked up once for each such state, state below and token
+                below = state_stack[-2]
+                by_kind = chains.get(below * width + top)
+                got = by_kind.get(kind) if by_kind is not None else None
+                if got is None:
+                    got = chains.setdefault(below * width + top, {})[kind] = _unit_chain(states, below, top, kind)
+                top = state_stack[-1] = got[0]
+                op = got[1]
+                continue
+            if make is None:
                 top = state_stack[-1] = states[state_stack[-2]][origin][1]
             else:
                 if size:
@@ -520,7 +537,20 @@ def _run(c: _Compiled, tokens, file: str):
                 state_stack.append(top)
             if top == end_state and kind == "$END":
                 return value_stack[-1]
+            op = states[top].get(kind)
     raise Unclean()
+
+
+def _unit_chain(states, below: int, top: int, kind: str):
+    """(the state, the action on the token) after the one-child reductions
+    that follow one another from state ``top`` with ``below`` under it, on
+    a token of type ``kind`` (each replaces the top state by the goto of the
+    state below on its rule)."""
+    op = states[top].get(kind)
+    while op is not None and op[0] is not None and op[2] is None:
+        top = states[below][op[1]][1]
+        op = states[top].get(kind)
+    return top, op
 
 
 # --------------------------------------------------------------------------- the nodes, as _Build makes them
