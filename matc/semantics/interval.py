@@ -169,23 +169,45 @@ def _corners(op: Callable, a: Interval, b: Interval, nan: bool = False, also: tu
     """``op`` over a box whose extremes lie at its corners, or are ``also``;
     NaN at a corner (inf - inf, inf / inf) is possible, and the other corners
     bound the values around it."""
-    if a.empty or b.empty:
-        return NAN_ONLY if (a.may_nan or b.may_nan) else Interval(INF, -INF)
-    got = [op(x, y) for x in (a.lo, a.hi) for y in (b.lo, b.hi)]
-    nums = [g for g in got if g == g] + list(also)
-    nan = nan or a.may_nan or b.may_nan or len(nums) < 4
-    return Interval(min(nums), max(nums), nan) if nums else NAN_ONLY
+    alo, ahi, a_nan = a
+    blo, bhi, b_nan = b
+    if alo > ahi or blo > bhi:
+        return NAN_ONLY if (a_nan or b_nan) else Interval(INF, -INF)
+    return _bound((op(alo, blo), op(alo, bhi), op(ahi, blo), op(ahi, bhi)), nan or a_nan or b_nan, also)
 
+
+def _bound(got: tuple, nan: bool, also: tuple = ()) -> Interval:
+    """The interval of the four corners ``got`` and ``also`` (_corners')."""
+    nums = [g for g in got if g == g]
+    if also:
+        nums += also
+    return Interval(min(nums), max(nums), nan or len(nums) < 4) if nums else NAN_ONLY
+
+
+# add, sub and mul are _corners of operator.add, .sub and .mul written out
+# (the analysis makes millions of them): the same corners in the same order.
 
 def add(a: Interval, b: Interval) -> Interval:
-    return _corners(operator.add, a, b)
+    alo, ahi, a_nan = a
+    blo, bhi, b_nan = b
+    if alo > ahi or blo > bhi:
+        return NAN_ONLY if (a_nan or b_nan) else Interval(INF, -INF)
+    return _bound((alo + blo, alo + bhi, ahi + blo, ahi + bhi), a_nan or b_nan)
 
 
 def sub(a: Interval, b: Interval) -> Interval:
-    return _corners(operator.sub, a, b)
+    alo, ahi, a_nan = a
+    blo, bhi, b_nan = b
+    if alo > ahi or blo > bhi:
+        return NAN_ONLY if (a_nan or b_nan) else Interval(INF, -INF)
+    return _bound((alo - blo, alo - bhi, ahi - blo, ahi - bhi), a_nan or b_nan)
 
 
 def mul(a: Interval, b: Interval) -> Interval:
+    alo, ahi, a_nan = a
+    blo, bhi, b_nan = b
+    if -INF < alo <= ahi < INF and -INF < blo <= bhi < INF:     # no 0 * inf can arise
+        return _bound((alo * blo, alo * bhi, ahi * blo, ahi * bhi), a_nan or b_nan)
     # 0 * inf is NaN wherever a zero inside one meets an infinite end of the other
     zero_inf = (a.contains(0.0) and _has_inf(b)) or (b.contains(0.0) and _has_inf(a))
     # around a 0 * inf corner, 0 times the finite values of the other side is 0
