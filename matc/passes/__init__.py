@@ -64,13 +64,7 @@ def run_pipeline(material: Material, *, optimise: bool = True,
     diagnostics; on errors, the material is the one passed in, else it is
     marked ``checked``.  ``shape``: the material's (matc.ir.graph.shape_of),
     where the caller has it, for the checks that walk it."""
-    diagnostics: list[Diagnostic] = []
-    for p in PIPELINE:
-        if p.kind != "check":
-            continue
-        diagnostics.extend(p.run(material, shape=shape) if p.shaped else p.run(material))
-        if on_pass is not None:
-            on_pass(p.name, material)
+    diagnostics = run_checks(material, on_pass=on_pass, shape=shape)
     if has_errors(diagnostics):
         return material, diagnostics
     material = dataclasses.replace(material, checked=True)
@@ -83,6 +77,20 @@ def run_pipeline(material: Material, *, optimise: bool = True,
     return material, diagnostics
 
 
+def run_checks(material: Material, *, on_pass: Optional[Callable[[str, Material], None]] = None,
+               shape: Optional[Shape] = None) -> list[Diagnostic]:
+    """The diagnostics of every check of PIPELINE over ``material``, as
+    run_pipeline runs them (``on_pass``, ``shape``: see there)."""
+    diagnostics: list[Diagnostic] = []
+    for p in PIPELINE:
+        if p.kind != "check":
+            continue
+        diagnostics.extend(p.run(material, shape=shape) if p.shaped else p.run(material))
+        if on_pass is not None:
+            on_pass(p.name, material)
+    return diagnostics
+
+
 def graph_findings(material: Material, context=None) -> list[Diagnostic]:
     """What lint reports about one material's graph: the errors of every check
     (validation, cycles, representability) and the lint rules' warnings
@@ -90,7 +98,7 @@ def graph_findings(material: Material, context=None) -> list[Diagnostic]:
     default).  matc lint and matc import both report exactly this."""
     from matc.passes.lint import lint_material
     shape = shape_of(material)      # for the cycle check, the ranges and lint: made once
-    _, found = run_pipeline(material, optimise=False, shape=shape)
+    found = run_checks(material, shape=shape)     # run_pipeline's checks, without a checked copy to drop
     # Warnings come with errors: lint says nothing about what stands in for a
     # failed expression (Material.stand_ins), so what it reports is
     # independent of the errors.
