@@ -20,6 +20,27 @@ from matc.frontend.lower_types import _DEFAULT, Builder, Env, Thunk, _Fail, _sug
 _WITH_STRINGS = frozenset(b.name for b in BUILTINS.values() if any(p.kind == "str" for p in b.params))
 
 
+#: id of a parameter tuple -> (the tuple, its names and aliases -> Param):
+#: made once for each built-in's, output's and function's (kept by its
+#: scope), not at each of its calls
+_BY_NAME: dict = {}
+_BY_NAME_MOST = 4096
+
+
+def _by_name(params: tuple) -> dict:
+    got = _BY_NAME.get(id(params))
+    if got is None or got[0] is not params:    # (the tuple is kept in the entry: its id is not reused meanwhile)
+        names = {}
+        for p in params:
+            names[p.name] = p
+            for a in p.aliases:
+                names[a] = p
+        if len(_BY_NAME) >= _BY_NAME_MOST:
+            _BY_NAME.clear()
+        got = _BY_NAME[id(params)] = (params, names)
+    return got[1]
+
+
 class CallLowering:
     """The call-lowering part of MaterialLowering (mixed into it)."""
 
@@ -114,11 +135,7 @@ class CallLowering:
         expression, whether all matched).  With ``recover``, every mismatch is
         reported and the arguments that did match are returned (a missing one
         is left out); without, the first raises _Fail."""
-        by_name = {}
-        for p in params:
-            by_name[p.name] = p
-            for a in p.aliases:
-                by_name[a] = p
+        by_name = _by_name(params)
         out: dict = {}
         ok = True
 
