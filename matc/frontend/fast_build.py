@@ -44,6 +44,7 @@ _SKIP, _COMMENT, _PLAIN, _WATCHED = range(4)
 _RAMP = "ramp"                  # as _Nesting.RAMP: an open brace right after ')'
 _OPEN = frozenset({"LPAR", "LSQB", "LBRACE"})
 _CLOSE = frozenset({"RPAR", "RSQB", "RBRACE"})
+_STRUCTURAL = _OPEN | _CLOSE | {"MINUS"}      # the tokens the nesting watch does more with than note them
 
 
 class _Inline(list):
@@ -470,6 +471,9 @@ class _Watch:
             nesting, text, [], 0, None, 0
 
     def __call__(self, t: str, start: int, end: int) -> str:
+        if t not in _STRUCTURAL:        # it ends a run of minus signs and nests nothing: what is open stays in bounds
+            self.prev_type, self.prev_end, self.minus = t, end, 0
+            return t
         opened, prev_type, prev_end = self.open, self.prev_type, self.prev_end
         final = t
         if t == "LPAR" and opened and opened[-1] == _RAMP and \
