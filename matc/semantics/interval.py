@@ -135,9 +135,10 @@ def float32_safe(a: Interval) -> Interval:
     an end past FLOAT32_BIG becomes an infinity, a non-zero end below
     FLOAT32_TINY becomes 0.  So the inf and NaN that only a float32 evaluation
     reaches (1e30 * 1e30 - 1e60) are flagged too."""
-    lo, hi = a.lo, a.hi
-    if lo > hi:
-        return a
+    lo, hi, nan = a
+    if lo > hi or (-FLOAT32_BIG <= lo and hi <= FLOAT32_BIG and not 0.0 < lo < FLOAT32_TINY
+                   and not -FLOAT32_TINY < hi < 0.0):
+        return a                # (nearly every interval: nothing to widen)
     if hi > FLOAT32_BIG:
         hi = INF
     if lo < -FLOAT32_BIG:
@@ -146,7 +147,7 @@ def float32_safe(a: Interval) -> Interval:
         lo = 0.0
     if -FLOAT32_TINY < hi < 0.0:
         hi = 0.0
-    return a if (lo, hi) == (a.lo, a.hi) else Interval(lo, hi, a.may_nan)
+    return a if (lo, hi) == (a.lo, a.hi) else Interval(lo, hi, nan)
 
 
 EVERYTHING = Interval(-INF, INF, True)
