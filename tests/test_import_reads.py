@@ -110,3 +110,30 @@ def test_the_file_linted_is_known_by_its_real_path_also_through_links(tmp_path):
               Path("relative.mat"), tmp_path / "missing.mat"):
         with run_scope():
             assert real_file(p) == os.path.realpath(p), p
+
+
+def test_an_imported_file_s_function_checks_hold_for_every_file_of_a_run(tmp_path):
+    """The checks of an imported file's functions are made once a run
+    (loader._fn_checks) and still said to each importer: a function hiding a
+    built-in, a parameter named twice, the first of two definitions taken,
+    and the importer's own function over the import's."""
+    (tmp_path / "lib.mat").write_text("fn noise(x) = x\nfn f(a, a) = a\nfn g(x) = x\nfn g(y) = y * 2\n"
+                                      "fn h(x) = x * 3\n")
+    files = [tmp_path / f"u{i}.mat" for i in range(3)]
+    for f in files:
+        f.write_text('import "lib.mat"\nfn h(z) = z\n'
+                     "material m { output color(front: g(0.25) + h(0.5)) }\n")
+
+    def found(f):
+        loaded = load_source(f.read_text(), str(f))
+        messages = sorted(d.message for d in loaded.diagnostics if d.code == "E105")
+        return messages, loaded.materials[0].fragments
+    alone = found(files[0])
+    assert alone[0] == ["function 'noise' would hide the built-in noise()",
+                        "parameter 'a' of function 'f' is named twice"]
+    with run_scope():
+        together = [found(f) for f in files]
+    assert [t[0] for t in together] == [alone[0]] * 3
+    assert all(t[1] == alone[1] for t in together)    # g is lib's first g, h the file's own: 0.25 + 0.5
+    from matc.passes.ranges import value_ranges
+    assert {str(r) for r in value_ranges(alone[1]).values()} >= {"0.75"}

@@ -181,26 +181,27 @@ def _collect_imports(module, path, key, scope, diags, graph: _Imports) -> list:
         if text is None:
             continue
         remember_source(str(target), text)
-        sub, syntax = _parse_import(text, str(target))
+        sub, syntax, fns = _parse_import(text, str(target))
         diags += syntax
         if sub is None:
             continue
         _collect_imports(sub, str(target), sub_key, scope, diags, graph)
-        _define_fns(sub, scope, diags, origin=sub_key)
+        _define_imported(fns, scope, diags, origin=sub_key)
     return found
 
 
 def _parse_import(text: str, name: str):
-    """The parse of an imported text (by the editor's kept chunks where an
-    incremental session is active), once per run for each text (the parse
-    is only read, never changed, by what lowers it)."""
+    """(module, syntax diagnostics, _fn_checks) of an imported text (parsed
+    by the editor's kept chunks where an incremental session is active), once
+    per run for each text (the parse is only read, never changed, by what
+    lowers it)."""
     state = current_run()
-    if state is None:
-        return incremental.parse_source(text, name)
-    key = (name, text)
-    got = state.parsed_imports.get(key)
+    got = state.parsed_imports.get((name, text)) if state is not None else None
     if got is None:
-        got = state.parsed_imports[key] = incremental.parse_source(text, name)
+        module, syntax = incremental.parse_source(text, name)
+        got = module, syntax, _fn_checks(module) if module is not None else []
+        if state is not None:
+            state.parsed_imports[name, text] = got
     return got
 
 
@@ -323,6 +324,37 @@ def _lookup(name: str, importer: str, graph: _Imports) -> tuple[Optional[Path], 
         return p, real, ""
     where = ", ".join(display_path(d) for d in graph.search) or "no stdlib directory"
     return None, "", f"cannot find \"{display(name)}\" beside {display_path(importer)} or in the stdlib ({where})"
+
+
+def _fn_checks(module) -> list:
+    """(function, E105 of its hiding a built-in or None, E105 of a parameter
+    named twice or None) for each function of ``module``: what _define_fns
+    finds that does not depend on the scope, made once for an imported file."""
+    out = []
+    for item in module.items:
+        if not isinstance(item, A.FnDecl):
+            continue
+        hides = diag("E105", f"function '{item.name}' would hide the built-in {item.name}()",
+                     item.name_span) if item.name in BUILTINS else None
+        names = [n for n, _ in item.params]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        out.append((item, hides, diag("E105", f"parameter '{dup[0]}' of function '{item.name}' is named twice",
+                                      item.name_span) if dup else None))
+    return out
+
+
+def _define_imported(fns: list, scope: ModuleScope, diags, origin: str):
+    """_define_fns of an imported file's functions (_fn_checks): the first
+    definition of a name wins."""
+    for item, hides, dup in fns:
+        if hides is not None:
+            diags.append(hides)
+        elif item.name not in scope.fns:
+            if dup is not None:
+                diags.append(dup)
+            else:
+                scope.fns[item.name] = item
+                scope.fn_origin[item.name] = origin
 
 
 def _define_fns(module, scope: ModuleScope, diags, origin: str):

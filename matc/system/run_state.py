@@ -30,7 +30,8 @@ class RunState:
     #: (st_dev, st_ino) of every file the run reads
     inputs: set = field(default_factory=set)
     #: (name, text) of an imported file -> its parse (module, syntax
-    #: diagnostics): a thousand files importing common.mat parse it once
+    #: diagnostics, the checks of its functions that the importer's scope
+    #: does not change): a thousand files importing common.mat parse it once
     parsed_imports: dict = field(default_factory=dict)
     #: (importing directory, import name, search directories, allowed roots)
     #: -> where the import was found (matc.frontend.loader): the same for
