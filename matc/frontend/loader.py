@@ -56,8 +56,17 @@ def bundled_stdlib() -> Optional[Path]:
 def stdlib_dirs(extra: Sequence[str] = ()) -> list[Path]:
     """Where an import is looked for after the importing file's directory:
     ``extra`` (a configuration's import-path), $MATC_PATH, the stdlib."""
+    return list(_search_dirs(tuple(extra), os.environ.get("MATC_PATH", "")))
+
+
+@functools.lru_cache(maxsize=64)
+def _search_dirs(extra: tuple, matc_path: str) -> tuple:
+    """stdlib_dirs of ``extra`` and $MATC_PATH's value, the same Path objects
+    for each file linted (their text, which the run's caches are keyed by,
+    made once)."""
     std = bundled_stdlib()
-    return [Path(e) for e in extra] + import_path_dirs() + ([std] if std else [])
+    return tuple([Path(e) for e in extra] + [Path(p) for p in matc_path.split(os.pathsep) if p]
+                 + ([std] if std else []))
 
 
 @dataclass
@@ -74,7 +83,8 @@ class _Imports:
     imports (by real path) and where an import may be read from."""
 
     def __init__(self, top: str, extra: Sequence[str] = ()):
-        base = Path.cwd() if top in ("<stdin>", "-") else Path(top).parent
+        # (the directory's text, not a Path: real_dir resolves either alike)
+        base = os.getcwd() if top in ("<stdin>", "-") else (os.path.dirname(top) or ".")
         self.search = stdlib_dirs(extra)
         self.roots = [r for r in (real_dir(d) for d in [base] + self.search) if r is not None]
         #: what an import's resolution depends on beyond its directory and name

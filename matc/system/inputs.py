@@ -347,7 +347,11 @@ def decode_text(data: bytes, name: str) -> tuple[Optional[str], list[Diagnostic]
 def kind_by_extension(path: str) -> Optional[str]:
     """The kind of input (KINDS) ``path``'s extension says it is, or None where
     it says nothing (the content then decides: sniff)."""
-    return KIND_OF_EXTENSION.get(Path(path).suffix.lower())
+    name = os.path.basename(path)
+    if name in ("", "."):            # a trailing separator or '.': the name is Path's to find
+        return KIND_OF_EXTENSION.get(Path(path).suffix.lower())
+    i = name.rfind(".")             # Path.suffix's rule, without a Path made for each file
+    return KIND_OF_EXTENSION.get(name[i:].lower()) if 0 < i < len(name) - 1 else None
 
 
 def sniff(path: str, data: bytes) -> str:
