@@ -748,3 +748,10 @@ def test_a_hostile_input_through_a_real_process(tmp_path):
                  ["import", "/proc/self/environ"]):
         run = rs.run_subprocess(argv, cwd=tmp_path, memory_bytes=2 << 30)
         rs.assert_kept(run, names=(argv[-1],), refuse=True)
+
+
+def test_a_kind_by_extension_is_the_one_path_suffix_says():
+    # read from the name without a Path (matc.system.inputs.kind_by_extension): the same answer
+    for name in ("a.mat", "A.MAT", "d/x.json", "x.", ".mat", "d/.mat", "a/b.tar.bin", "a.mat/", "a.mat/.",
+                 "a/..", "..", ".", "", "/", "noext", "a.b/c", "./a.mat", "/p/q.XML", "we.ird.verse"):
+        assert inputs.kind_by_extension(name) == inputs.KIND_OF_EXTENSION.get(Path(name).suffix.lower()), name
