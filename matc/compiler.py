@@ -209,9 +209,9 @@ def _lint_chunk(args):
 
 
 def _lint_parallel(jobs, kind, scene, workers) -> Optional[tuple[list, list]]:
-    """Lint many files on ``workers`` cores: this process and forked ones,
-    which inherit the built parser and the jobs (matc.system.forked).  None
-    where that cannot be done here."""
+    """Lint many files on ``workers`` cores: in forked processes, which
+    inherit the built parser and the jobs (matc.system.forked).  None where
+    that cannot be done here."""
     from matc.system.forked import can_fork, run_parts
     if not can_fork():
         return None

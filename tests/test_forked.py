@@ -40,12 +40,10 @@ def test_parts_a_child_fails_or_dies_on_are_run_again_here():
     assert _no_children_left()
 
 
-def test_an_error_here_is_raised_and_no_child_outlives_it():
-    me = os.getpid()
-
+def test_an_error_is_raised_here_as_without_children_and_no_child_outlives_it():
     def fn(i):
-        if os.getpid() == me:
-            raise ValueError(i)
+        if i == 5:
+            raise ValueError(i)     # in the child that takes it, and then here
         return i
     with pytest.raises(ValueError):
         run_parts(fn, list(range(8)), 2)

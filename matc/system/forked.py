@@ -1,19 +1,24 @@
-"""One job's parts on several cores: this process and processes forked from
-it, each taking the next part as it is free (a process on a core that
-another keeps busy does fewer), the results in the parts' order.
+"""One job's parts on several cores: processes forked from this one, each
+taking the next part as it is free (a process on a core that another keeps
+busy does fewer), the results in the parts' order.
 
 The children inherit everything loaded and the parts themselves, so nothing
 is pickled on the way in; each sends its results back pickled, once, at the
-end.  This process works on parts too instead of waiting: on two cores, one
-child and this process keep both busy.  multiprocessing.Pool, which lint used
-before, left this process idle beside two workers, pickled every part to
-them through a thread of its own, ran two more threads beside them, and
-cost ~10 ms of start-up to import.
+end, and ends with os._exit (what it made is never freed piece by piece).
+This process waits meanwhile.  Its taking a share, one child fewer, was
+measured slower (lint of the 1,000-file corpus on two cores, medians of
+eight in three interleaved runs on a loaded machine: 0.84, 1.14 and 1.82 s
+wall against 0.75, 1.08 and 1.62 s with two children): at its exit it
+freed what its share of the lint had made (its exit took 50-120 ms, not
+12-40), and its post-processing waited for its last part.  multiprocessing.Pool, which
+lint used before, pickled every part to its workers through a thread of
+its own, ran two more threads beside them, and cost ~10 ms of start-up to
+import.
 
 Only where os.fork is (not on Windows): run_parts says None elsewhere, and
 the caller runs the parts itself.  A part that fails in a child (a child
-that dies, or raises) is run again here, where it raises as it would
-without children.
+that dies, or raises), or that no child took, is run here, where it raises
+as it would without children.
 """
 from __future__ import annotations
 
@@ -31,9 +36,9 @@ def can_fork() -> bool:
 
 
 def run_parts(fn: Callable, parts: Sequence, processes: int) -> Optional[list]:
-    """``[fn(p) for p in parts]``, computed by this process and up to
-    ``processes - 1`` forked ones (fn and its results must pickle); None
-    where there is no fork, or nothing to share."""
+    """``[fn(p) for p in parts]``, computed by up to ``processes`` forked
+    processes (fn's results must pickle); None where there is no fork, or
+    nothing to share."""
     if not can_fork() or processes < 2 or not 1 < len(parts) <= MOST_PARTS:
         return None
     # The parts' numbers, one byte each: a read of one byte from a pipe takes
@@ -47,25 +52,22 @@ def run_parts(fn: Callable, parts: Sequence, processes: int) -> Optional[list]:
     finally:
         os.close(w)         # once the bytes are taken, every reader sees the end
     children: list = []
+    got: dict = {}
     try:
-        for _ in range(processes - 1):
+        for _ in range(processes):
             child = _fork(fn, parts, tokens)
             if child is None:
                 break
             children.append(child)
-        got = _take(fn, parts, tokens)
-    except BaseException:
+        while children:
+            pid, r = children.pop(0)
+            got.update(_collect(pid, r))            # (which closes r and reaps pid, whatever happens)
+        got.update(_take(fn, parts, tokens))      # what no child took (none could be forked)
+    except BaseException:   # an interrupt while waiting: the children are stopped, not left behind
         _stop(children)
         raise
     finally:
         os.close(tokens)
-    try:
-        while children:
-            got.update(_collect(*children[0]))
-            children.pop(0)
-    except BaseException:   # an interrupt while waiting: the others are stopped, not left behind
-        _stop(children[1:])
-        raise
     return [got[i] if i in got else fn(parts[i]) for i in range(len(parts))]
 
 
