@@ -10,9 +10,22 @@
    CPU time (user + system) of the child, which a loaded machine disturbs far
    less than wall time; the best wall time is printed beside it.
 2. N generated stdlib-size files, each importing common.mat (beside them),
-   in one `matc lint DIR` process: cold
-   (--no-cache) and warm (a second run over a filled cache), wall time, with
-   the number of cores.
+   in one `matc lint DIR` process: cold (--no-cache; the median wall and
+   CPU time of five runs, and the best wall) and warm (a second run over a
+   filled cache), with the number of cores.  Cold, lint forks one child a
+   core after a warm-up (matc.system.forked); each takes the next of
+   sixteen parts a child as it is free.  On the 2-core machine, loaded by
+   other work (load average 2.5-3.7), interleaved with the tree before
+   (nine runs each): median wall 1.60 -> 1.34 s, CPU 1.51 -> 1.31 s; at a
+   lighter moment 0.90 -> 0.75 s.  What the load does not change: the whole
+   command under callgrind, 1,000 files, ~8.6 -> ~7.5 G instructions over
+   its processes (the parent's before the fork counted once), the slowest
+   process ~4.8 -> ~4.2 G; one process over 200 of them 2.13 -> 1.97 G (the per-file
+   work 7.8 -> 7.0 M instructions a file).  Where a cold run goes now
+   (py-spy, every process): in the children the parse ~30 % of their time,
+   the range analysis ~18 %, the lowering ~16 %; in the parent, before it
+   forks, the imports (~45 % of its time, Lark's ~10 points of them) and
+   reading the files.
 3. What the lint path imports: numpy, OpenImageIO, and on a warm run lark.
 """
 from __future__ import annotations
@@ -156,11 +169,13 @@ def corpus(d: Path, env: dict, n: int) -> None:
             mode=rnd.choice(["linear", "smooth", "square"]), a=round(rnd.random(), 3), f=round(rnd.random(), 3),
             g=round(rnd.random(), 3)))
     matc = [sys.executable, "-m", "matc", "lint", "--isolated"]
-    cold, _, p = run(matc + ["--no-cache", str(top)], env)
+    colds = [run(matc + ["--no-cache", str(top)], env) for _ in range(5)]
+    p = colds[-1][2]
     run(matc + [str(top)], env)          # fills the cache
     warm, _, q = run(matc + [str(top)], env)
-    print(f"lint {n} files ({os.cpu_count()} cores): cold {cold:.2f} s wall (exit {p.returncode}), "
-          f"warm {warm:.2f} s (exit {q.returncode}); target <= 1 s")
+    print(f"lint {n} files ({os.cpu_count()} cores): cold median {statistics.median(c[0] for c in colds):.2f} s "
+          f"wall, CPU {statistics.median(c[1] for c in colds):.2f} s, best {min(c[0] for c in colds):.2f} s "
+          f"(exit {p.returncode}); warm {warm:.2f} s (exit {q.returncode}); target <= 1 s")
 
 
 def imports(d: Path, env: dict) -> None:
