@@ -298,6 +298,17 @@ def test_proc_files_are_never_read():
 
 
 @PROC
+def test_a_file_through_a_linked_directory_into_proc_is_refused_also_in_a_run(tmp_path):
+    # in a run the directory's real path is kept (matc.system.inputs.real_dir): the second read too
+    from matc.system.run_state import run_scope
+    (tmp_path / "d").symlink_to("/proc/self")
+    with run_scope():
+        for _ in range(2):
+            with pytest.raises(ReadError, match="kernel pseudo-file"):
+                read_file(str(tmp_path / "d" / "status"))
+
+
+@PROC
 @pytest.mark.parametrize("cmd", COMMANDS)
 def test_a_link_to_the_environment_is_refused_and_echoes_nothing(tmp_path, cmd):
     # A hostile repository can commit evil.mat -> /proc/self/environ; linting
@@ -737,3 +748,10 @@ def test_a_hostile_input_through_a_real_process(tmp_path):
                  ["import", "/proc/self/environ"]):
         run = rs.run_subprocess(argv, cwd=tmp_path, memory_bytes=2 << 30)
         rs.assert_kept(run, names=(argv[-1],), refuse=True)
+
+
+def test_a_kind_by_extension_is_the_one_path_suffix_says():
+    # read from the name without a Path (matc.system.inputs.kind_by_extension): the same answer
+    for name in ("a.mat", "A.MAT", "d/x.json", "x.", ".mat", "d/.mat", "a/b.tar.bin", "a.mat/", "a.mat/.",
+                 "a/..", "..", ".", "", "/", "noext", "a.b/c", "./a.mat", "/p/q.XML", "we.ird.verse"):
+        assert inputs.kind_by_extension(name) == inputs.KIND_OF_EXTENSION.get(Path(name).suffix.lower()), name

@@ -27,7 +27,7 @@ from typing import Optional, Sequence
 
 from matc.diagnostics import Diagnostic, Note, dedupe, diag
 from matc.display import display, display_path, unsafe
-from matc.system.inputs import ReadError, decode_text, read_file
+from matc.system.inputs import ReadError, decode_text, read_file, real_dir, real_file, real_path
 from matc.system.run_state import current as current_run
 from matc.limits import MAX_IMPORT_NAME_CHARS, MAX_TEXT_BYTES
 from matc.report import remember_source
@@ -56,8 +56,17 @@ def bundled_stdlib() -> Optional[Path]:
 def stdlib_dirs(extra: Sequence[str] = ()) -> list[Path]:
     """Where an import is looked for after the importing file's directory:
     ``extra`` (a configuration's import-path), $MATC_PATH, the stdlib."""
+    return list(_search_dirs(tuple(extra), os.environ.get("MATC_PATH", "")))
+
+
+@functools.lru_cache(maxsize=64)
+def _search_dirs(extra: tuple, matc_path: str) -> tuple:
+    """stdlib_dirs of ``extra`` and $MATC_PATH's value, the same Path objects
+    for each file linted (their text, which the run's caches are keyed by,
+    made once)."""
     std = bundled_stdlib()
-    return [Path(e) for e in extra] + import_path_dirs() + ([std] if std else [])
+    return tuple([Path(e) for e in extra] + [Path(p) for p in matc_path.split(os.pathsep) if p]
+                 + ([std] if std else []))
 
 
 @dataclass
@@ -74,9 +83,10 @@ class _Imports:
     imports (by real path) and where an import may be read from."""
 
     def __init__(self, top: str, extra: Sequence[str] = ()):
-        base = Path.cwd() if top in ("<stdin>", "-") else Path(top).parent
+        # (the directory's text, not a Path: real_dir resolves either alike)
+        base = os.getcwd() if top in ("<stdin>", "-") else (os.path.dirname(top) or ".")
         self.search = stdlib_dirs(extra)
-        self.roots = [r for r in (_real_dir(d) for d in [base] + self.search) if r is not None]
+        self.roots = [r for r in (real_dir(d) for d in [base] + self.search) if r is not None]
         #: what an import's resolution depends on beyond its directory and name
         self.key = (tuple(map(str, self.search)), tuple(self.roots))
         self.edges: dict[str, list[str]] = {}
@@ -94,35 +104,6 @@ class _Imports:
                 seen.add(k)
                 todo += self.edges.get(k, [])
         return seen
-
-
-def _real(p: Path) -> Optional[str]:
-    try:
-        return os.path.realpath(p)
-    except (OSError, ValueError):
-        return None
-
-
-def _real_dir(d: Path) -> Optional[str]:
-    """_real of a directory imports may come from, once per run (each of a
-    thousand files linted has the same: resolving them again was 4 % of it)."""
-    state = current_run()
-    if state is None:
-        return _real(d)
-    key = str(d)
-    if key not in state.real_dirs:
-        state.real_dirs[key] = _real(d)
-    return state.real_dirs[key]
-
-
-def _real_file(p: Path) -> Optional[str]:
-    """_real of the file linted: its directory's, kept for the run, and its
-    name where that is no symbolic link (realpath's walk of every directory
-    above it for each of a thousand files was 2 % of linting them)."""
-    if os.name != "posix" or p.name in ("", ".", "..") or "\0" in str(p) or os.path.islink(p):
-        return _real(p)
-    d = _real_dir(p.parent)
-    return os.path.join(d, p.name) if d is not None else None
 
 
 def _inside(real: str, root: str) -> bool:
@@ -156,7 +137,7 @@ def load_module(module, path: str, import_path: Sequence[str] = (), approx_error
     diags: list[Diagnostic] = list(syntax)
     scope = ModuleScope()
     graph = _Imports(path, import_path)
-    top = _real_file(Path(path)) if path not in ("<stdin>", "-") else None
+    top = real_file(path) if path not in ("<stdin>", "-") else None
     top = top or path
     graph.visited.add(top)
     imports = _collect_imports(module, path, top, scope, diags, graph)
@@ -210,26 +191,27 @@ def _collect_imports(module, path, key, scope, diags, graph: _Imports) -> list:
         if text is None:
             continue
         remember_source(str(target), text)
-        sub, syntax = _parse_import(text, str(target))
+        sub, syntax, fns = _parse_import(text, str(target))
         diags += syntax
         if sub is None:
             continue
         _collect_imports(sub, str(target), sub_key, scope, diags, graph)
-        _define_fns(sub, scope, diags, origin=sub_key)
+        _define_imported(fns, scope, diags, origin=sub_key)
     return found
 
 
 def _parse_import(text: str, name: str):
-    """The parse of an imported text (by the editor's kept chunks where an
-    incremental session is active), once per run for each text (the parse
-    is only read, never changed, by what lowers it)."""
+    """(module, syntax diagnostics, _fn_checks) of an imported text (parsed
+    by the editor's kept chunks where an incremental session is active), once
+    per run for each text (the parse is only read, never changed, by what
+    lowers it)."""
     state = current_run()
-    if state is None:
-        return incremental.parse_source(text, name)
-    key = (name, text)
-    got = state.parsed_imports.get(key)
+    got = state.parsed_imports.get((name, text)) if state is not None else None
     if got is None:
-        got = state.parsed_imports[key] = incremental.parse_source(text, name)
+        module, syntax = incremental.parse_source(text, name)
+        got = module, syntax, _fn_checks(module) if module is not None else []
+        if state is not None:
+            state.parsed_imports[name, text] = got
     return got
 
 
@@ -342,7 +324,7 @@ def _lookup(name: str, importer: str, graph: _Imports) -> tuple[Optional[Path], 
             st = os.stat(p)
         except (OSError, ValueError):
             continue
-        real = _real(p)
+        real = real_path(p)
         if real is None or not graph.allowed(real):
             return None, "", (f"refusing to import \"{display(name)}\": {display_path(real or p)} is outside "
                               f"the project ({display_path(graph.roots[0]) if graph.roots else '.'}), "
@@ -352,6 +334,37 @@ def _lookup(name: str, importer: str, graph: _Imports) -> tuple[Optional[Path], 
         return p, real, ""
     where = ", ".join(display_path(d) for d in graph.search) or "no stdlib directory"
     return None, "", f"cannot find \"{display(name)}\" beside {display_path(importer)} or in the stdlib ({where})"
+
+
+def _fn_checks(module) -> list:
+    """(function, E105 of its hiding a built-in or None, E105 of a parameter
+    named twice or None) for each function of ``module``: what _define_fns
+    finds that does not depend on the scope, made once for an imported file."""
+    out = []
+    for item in module.items:
+        if not isinstance(item, A.FnDecl):
+            continue
+        hides = diag("E105", f"function '{item.name}' would hide the built-in {item.name}()",
+                     item.name_span) if item.name in BUILTINS else None
+        names = [n for n, _ in item.params]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        out.append((item, hides, diag("E105", f"parameter '{dup[0]}' of function '{item.name}' is named twice",
+                                      item.name_span) if dup else None))
+    return out
+
+
+def _define_imported(fns: list, scope: ModuleScope, diags, origin: str):
+    """_define_fns of an imported file's functions (_fn_checks): the first
+    definition of a name wins."""
+    for item, hides, dup in fns:
+        if hides is not None:
+            diags.append(hides)
+        elif item.name not in scope.fns:
+            if dup is not None:
+                diags.append(dup)
+            else:
+                scope.fns[item.name] = item
+                scope.fn_origin[item.name] = origin
 
 
 def _define_fns(module, scope: ModuleScope, diags, origin: str):
