@@ -66,6 +66,31 @@ def assert_glslang_all_ok(sources: list, stage: str):
         raise AssertionError(msg)
 
 
+def assert_glslang_stages_ok(by_stage: dict):
+    """assert_glslang_all_ok for each stage's sources (``{stage: sources}``),
+    all in one glslangValidator run: it reads each file's stage from its
+    suffix, as -S would set it, and a run's start (its built-in tables) costs
+    about what a material's shaders do."""
+    if GLSLANG is None:
+        pytest.skip("glslangValidator is not installed (Debian: glslang-tools)")
+    if not any(by_stage.values()):
+        return
+    with tempfile.TemporaryDirectory() as d:
+        paths = []
+        for stage, sources in by_stage.items():
+            for i, src in enumerate(sources):
+                p = Path(d) / f"shader{i}.{stage}"
+                p.write_text(src)
+                paths.append(str(p))
+        r = subprocess.run([GLSLANG, *paths], capture_output=True, text=True)
+    msg = r.stdout + r.stderr
+    if r.returncode != 0 or "WARNING" in msg:
+        for stage, sources in by_stage.items():     # find the culprit, with its listing
+            for src in sources:
+                assert_glslang_ok(src, stage)
+        raise AssertionError(msg)
+
+
 def assert_glslang_ok(source: str, stage: str):
     rc, msg = glslang(source, stage)
     assert rc == 0, msg + "\n" + "\n".join(f"{i + 1:4} {l}" for i, l in enumerate(source.splitlines()))

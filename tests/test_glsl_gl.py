@@ -21,7 +21,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 import cli_support
-from glsl_support import STAGE, assert_glslang_all_ok, function_harness, functions_harness, require_gl
+from glsl_support import STAGE, assert_glslang_stages_ok, function_harness, functions_harness, require_gl
 from matc.backends.glsl import FORMS, VERSIONS, emit_glsl
 from matc.compiler import compile_paths
 from matc.ir.context import BakeContext, Environment, LightSource
@@ -80,8 +80,7 @@ def _validate(program: Program, version: str):
                 by_stage["frag"].append(function_harness(res.source, version, res.interface["function"]))
             else:
                 by_stage[STAGE[form]].append(res.source)
-    for stage, sources in by_stage.items():
-        assert_glslang_all_ok(sources, stage)
+    assert_glslang_stages_ok(by_stage)
 
 
 @pytest.mark.parametrize("version", VERSIONS)
