@@ -72,7 +72,7 @@ def _stdlib_params():
     return [pytest.param(p, marks=() if p.stem in QUICK else pytest.mark.slow, id=p.stem) for p in STDLIB]
 
 
-@pytest.mark.parametrize("path", _stdlib_params())
+@pytest.mark.parametrize("path", _stdlib_params(), scope="module")
 def test_stdlib_on_wgpu_matches_evaluator_and_gl(path, images):
     require_wgpu()
     from matc.engines.wgpu_compute import bake_image_wgpu
@@ -135,7 +135,7 @@ def test_fixed_scene_values_give_the_bits_the_scene_read_gives(ctxname, images):
         assert np.array_equal(bits(got), ref), f"{ctxname}, fixed {fix}: not the evaluator's bits"
 
 
-@pytest.mark.parametrize("path", _stdlib_params())
+@pytest.mark.parametrize("path", _stdlib_params(), scope="module")
 def test_stdlib_on_wgpu_at_extremes(path, images):
     require_wgpu()
     program = _stdlib(path)
