@@ -208,16 +208,23 @@ def _paths(v, at=()):
             yield from _paths(x, at + (i,))
 
 
-def _with(doc, path, text: str) -> str:
-    """``doc`` as JSON text with the value at ``path`` replaced by the JSON ``text``."""
+def _holed(doc, path) -> str:
+    """``doc`` as JSON text with the value at ``path`` replaced by a hole (the
+    text of _HOLE) for _with's values: made once a path, not once a value."""
     if not path:
-        return text
+        return json.dumps(_HOLE)
     d = copy.deepcopy(doc)
     cur = d
     for k in path[:-1]:
         cur = cur[k]
     cur[path[-1]] = _HOLE
-    return json.dumps(d, indent=1).replace(json.dumps(_HOLE), text)
+    return json.dumps(d, indent=1)
+
+
+def _with(doc, path, text: str, holed: str | None = None) -> str:
+    """``doc`` as JSON text with the value at ``path`` replaced by the JSON
+    ``text``; ``holed``: _holed(doc, path), where the caller has it."""
+    return (_holed(doc, path) if holed is None else holed).replace(json.dumps(_HOLE), text)
 
 
 @functools.lru_cache(maxsize=None)
@@ -243,8 +250,9 @@ def _check_json(text: str):
 @pytest.mark.parametrize("path", list(_paths(DOC)), ids=lambda p: "/" + "/".join(map(str, p)))
 @pytest.mark.slow
 def test_every_value_replaced_by_every_json_type_is_e503_with_a_location(path):
+    holed = _holed(DOC, path)
     for wrong in WRONG:
-        text = _with(DOC, path, wrong)
+        text = _with(DOC, path, wrong, holed)
         program, diags = _check_json(text)
         # what the schema rejects, the reader rejects (the reader is stricter in
         # places: -0 as an id, numbers beyond a double, ids used twice)
