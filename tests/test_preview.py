@@ -298,22 +298,24 @@ def test_a_preview_encoded_band_by_band_is_byte_for_byte_the_one_kept_whole(comp
     assert (tmp_path / f"kept_{name}").read_bytes() == (tmp_path / f"streamed_{name}").read_bytes()
 
 
-@pytest.mark.slow      # three previews up to 2048² under tracemalloc: ~4 s
-def test_a_streamed_still_holds_a_band_not_the_picture(compiled, tmp_path):
+def test_a_streamed_still_holds_a_band_not_the_picture(compiled, tmp_path, monkeypatch):
     """Written band by band, a still's allocations do not grow with its size
-    past a band (1024² and 2048², four and sixteen bands); keeping the pixels
-    adds a linear frame (2048² x 24 bytes, 96 MiB)."""
+    past a band (256² and 512² in bands of 2^14 samples, four and sixteen
+    bands, as 1024² and 2048² are in the bands of 2^18 a command takes: the
+    same property at a sixteenth of the pixels, the margin a sixteenth of
+    4 MiB); keeping the pixels adds a linear frame (512² x 24 bytes, 6 MiB)."""
     import tracemalloc
     from matc.imageio.tonemap import DisplayTransform
+    monkeypatch.setattr(pv, "BAND_SAMPLES", 1 << 14)
     raw = DisplayTransform(view="Raw")      # the same bands through OpenColorIO, at a seventh of ACES 2.0's CPU
     mat = compiled('material m { output color(front: rgb(1, 0.5, 0.2) * light()) }\n', tmp_path)
     pv.preview_to_file(mat, str(tmp_path / "warm.png"), pv.PreviewSettings(size=16, samples=1))  # the studio image
     peaks = {}
-    for size, keep in ((1024, False), (2048, False), (2048, True)):
+    for size, keep in ((256, False), (512, False), (512, True)):
         tracemalloc.start()
         pv.preview_to_file(mat, str(tmp_path / f"{size}{keep}.png"),
                            pv.PreviewSettings(size=size, samples=1, display=raw), keep_pixels=keep)
         peaks[size, keep] = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
-    assert peaks[2048, False] < peaks[1024, False] + (4 << 20), peaks
-    assert peaks[2048, True] > peaks[2048, False] + 2048 * 2048 * 20, peaks     # most of a float64 frame
+    assert peaks[512, False] < peaks[256, False] + (4 << 20) // 16, peaks
+    assert peaks[512, True] > peaks[512, False] + 512 * 512 * 20, peaks     # most of a float64 frame
