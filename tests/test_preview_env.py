@@ -239,12 +239,13 @@ def test_bad_environment_images_are_diagnostics_and_write_nothing(tmp_path, case
 
 def write_big_exr(path, width, height):
     """A lat-long EXR of ``width`` x ``height`` half texels, a vertical ramp
-    (a small file: zip takes its rows), written in bands."""
+    (a small file: zip takes its rows), written in bands, given as halves
+    (the same texels; OpenImageIO then converts none of them)."""
     spec = oiio.ImageSpec(width, height, 3, "half")
     spec.attribute("compression", "zip")
     o = oiio.ImageOutput.create(str(path))
     assert o.open(str(path), spec)
-    ramp = np.linspace(0.2, 1.0, height, dtype=np.float32)
+    ramp = np.linspace(0.2, 1.0, height, dtype=np.float32).astype(np.float16)
     for y0 in range(0, height, 256):
         band = np.broadcast_to(ramp[y0:y0 + 256, None, None], (min(256, height - y0), width, 3))
         assert o.write_scanlines(y0, y0 + len(band), 0, np.ascontiguousarray(band))
