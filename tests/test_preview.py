@@ -286,9 +286,10 @@ def test_a_preview_encoded_band_by_band_is_byte_for_byte_the_one_kept_whole(comp
                                                                            frames, exposure):
     """The command line's preview is encoded a band at a time as it is
     rendered and keeps no linear pixels; the API's keeps them: the files are
-    the same bytes (here in bands of 5 rows)."""
+    the same bytes (here in bands of 20 rows: two whole and a short last;
+    each band is a display transform of its own, ~35 ms whatever its size)."""
     from matc.imageio.tonemap import DisplayTransform
-    monkeypatch.setattr(pv, "BAND_SAMPLES", 48 * 4 * 5)
+    monkeypatch.setattr(pv, "BAND_SAMPLES", 48 * 4 * 20)
     mat = compiled(MOVING, tmp_path)
     settings = pv.PreviewSettings(size=48, samples=4, animate=pv.TimeRange(0.0, 1.0, frames) if frames else None,
                                   display=DisplayTransform(exposure=exposure))
