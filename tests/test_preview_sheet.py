@@ -21,21 +21,21 @@ PULSE = STDLIB / "animated_pulse.mat"
 
 
 def frames_of(path):
-    """(count, the first frame's spec, every frame's centre pixel)."""
+    """(count, the first frame's spec, every frame's centre pixel): the frames
+    read in order from one open file (an ImageBuf of frame n opened the file
+    again and decoded frames 0..n to make it: 1,176 decodes for 48 frames)."""
     inp = oiio.ImageInput.open(str(path))
     spec0 = inp.spec()
-    inp.close()
-    centres, n = [], 0
-    while True:
-        buf = oiio.ImageBuf(str(path), n, 0)
-        if buf.has_error or n > 1000:
-            break
-        px = np.asarray(buf.get_pixels(oiio.UINT8))
-        if px.size == 0:
-            break
-        centres.append(tuple(px[px.shape[0] // 2, px.shape[1] // 2, :3].tolist()))
-        n += 1
-    return n, spec0, centres
+    centres: list = []
+    try:
+        while len(centres) <= 1000 and inp.seek_subimage(len(centres), 0):
+            px = inp.read_image(len(centres), 0, 0, inp.spec().nchannels, oiio.UINT8)
+            if px is None or px.size == 0:
+                break
+            centres.append(tuple(px[px.shape[0] // 2, px.shape[1] // 2, :3].tolist()))
+    finally:
+        inp.close()
+    return len(centres), spec0, centres
 
 
 def read(path):
