@@ -241,7 +241,7 @@ def test_a_builds_target_processes_start_no_band_workers(monkeypatch):
     from matc.build import local
     monkeypatch.setenv("MATC_BAKE_PROCESSES", "4")
     monkeypatch.setattr("signal.signal", lambda *a: None)
-    local._worker_start()
+    local._worker_start(dict(os.environ))
     assert os.environ["MATC_BAKE_PROCESSES"] == "1" and workers.process_count() == 1
 
 
