@@ -180,7 +180,7 @@ def run_points_spirv(device, spv: bytes, interface: dict, records, context=None,
 
 
 def _bound(device, resources: dict):
-    """(bind group layouts, their entries, the one output) of ``resources``
+    """(each bind group layout's entries, the bind groups' entries, the one output) of ``resources``
     ({(set, binding): (kind, bytes or a size)}: "texture", RGBA texels, a
     sampled image; "storage-image", (width, height), the output image; a
     buffer kind with bytes, or with a size for the output buffer)."""
@@ -208,15 +208,35 @@ def _bound(device, resources: dict):
             buf = device.create_buffer_with_data(data=data, usage=kinds[kind])
         layouts[group].append({"binding": binding, "visibility": stage, "buffer": {"type": kind}})
         entries[group].append({"binding": binding, "resource": {"buffer": buf}})
-    return [device.create_bind_group_layout(entries=e) for e in layouts], entries, out
+    return layouts, entries, out
+
+
+#: (device, SPIR-V, bind group layouts, push constant bytes) -> (bind group
+#: layouts, pipeline): one module dispatched over several point sets and scenes
+#: (a material's plane and extremes, with and without a sky) is made into a
+#: pipeline once.  On lavapipe making one compiles the module with LLVM, most of
+#: a dispatch's CPU; a pipeline is a function of what it is made from.
+_PIPELINES: dict = {}
+
+
+def _pipeline(device, spv: bytes, layouts: list, pushed: int):
+    key = (id(device), spv, repr(layouts), pushed)
+    got = _PIPELINES.get(key)
+    if got is None or got[0] is not device:
+        bgls = [device.create_bind_group_layout(entries=e) for e in layouts]
+        pipeline = device.create_compute_pipeline(
+            layout=device.create_pipeline_layout(bind_group_layouts=bgls, immediate_size=pushed),
+            compute={"module": device.create_shader_module(code=spv), "entry_point": "main"})
+        if len(_PIPELINES) >= 8:
+            _PIPELINES.clear()
+        got = _PIPELINES[key] = (device, bgls, pipeline)
+    return got[1], got[2]
 
 
 def _dispatch(device, spv: bytes, resources: dict, pushed: bytes, groups: tuple):
     """``spv``'s main dispatched over ``groups`` work groups; its output (buffer or image)."""
-    bgls, entries, out = _bound(device, resources)
-    pipeline = device.create_compute_pipeline(
-        layout=device.create_pipeline_layout(bind_group_layouts=bgls, immediate_size=len(pushed)),
-        compute={"module": device.create_shader_module(code=spv), "entry_point": "main"})
+    layouts, entries, out = _bound(device, resources)
+    bgls, pipeline = _pipeline(device, spv, layouts, len(pushed))
     enc = device.create_command_encoder()
     cp = enc.begin_compute_pass()
     cp.set_pipeline(pipeline)
