@@ -35,6 +35,25 @@ GOLDEN = sorted((ROOT / "tests" / "golden" / "glsl").glob("*.mat"))
 CONTEXT = BakeContext(layers={**DEFAULT_LAYERS, "a": "u", "b": "position", "c": (0.25, -0.0, 2.0)})
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _tool_runs_remembered_for_the_module():
+    """matc's tools remember their last 16 runs (tools.run, keyed by the tool,
+    its arguments and its input bytes): here every run of the module, so a
+    shader one test has compiled and validated is not compiled again by a
+    later one (the scene block's marble, the small material's toon, the
+    pinned glass and the wgpu tests' points forms each again in the
+    every-stdlib-material ones).  A tool's answer is a function of what it
+    was given; only successful runs are remembered."""
+    from matc.backends.shaders import tools
+    before = tools._REMEMBERED
+    tools._REMEMBERED = 1 << 12
+    yield
+    tools._REMEMBERED = before
+    with tools._RUNS_LOCK:
+        while len(tools._RUNS) > before:
+            tools._RUNS.popitem(last=False)
+
+
 def _program(path):
     res = compile_paths([str(path)])
     assert res.program is not None, res.diagnostics
