@@ -41,13 +41,24 @@ def assert_spirv_valid(spv: bytes):
 
 def assert_vulkan_glsl_ok(source: str, stage: str):
     """glslangValidator -V (GLSL for Vulkan) accepts ``source`` and spirv-val its module."""
+    assert_vulkan_glsl_stages_ok({stage: source})
+
+
+def assert_vulkan_glsl_stages_ok(by_stage: dict):
+    """assert_vulkan_glsl_ok for one shader a stage (``{stage: source}``), all
+    in one glslangValidator -V run: it reads each file's stage from its suffix,
+    as -S sets it, and writes each stage's module as <stage>.spv; its start
+    (the GLSL built-ins' tables, ~0.1 CPU s) costs about what a shader does.
+    (Two shaders of one stage would be linked into one module: not here.)"""
     need("glslangValidator", "spirv-val")
     with tempfile.TemporaryDirectory() as d:
-        (Path(d) / f"s.{stage}").write_text(source)
-        r = subprocess.run(["glslangValidator", "-V", "-S", stage, "-o", "s.spv", f"s.{stage}"], cwd=d,
+        for stage, source in by_stage.items():
+            (Path(d) / f"s.{stage}").write_text(source)
+        r = subprocess.run(["glslangValidator", "-V", *(f"s.{stage}" for stage in by_stage)], cwd=d,
                            capture_output=True, text=True)
         assert r.returncode == 0 and "WARNING" not in r.stdout, r.stdout + r.stderr
-        assert_spirv_valid((Path(d) / "s.spv").read_bytes())
+        for stage in by_stage:
+            assert_spirv_valid((Path(d) / f"{stage}.spv").read_bytes())
 
 
 def hlsl_entry(function: dict) -> str:

@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, given, settings
 from cli_support import matc
 from glsl_support import functions_harness
 from shader_support import (SPIRV_MAGIC, assert_hlsl_compiles, assert_msl_parses,
-                            assert_vulkan_glsl_ok, hlsl_entry, need)
+                            assert_vulkan_glsl_ok, assert_vulkan_glsl_stages_ok, hlsl_entry, need)
 from matc.backends.glsl import emit_glsl
 from matc.backends.shaders import emit_shader, resolve_form
 from matc.backends.shaders.spirv import harness
@@ -72,16 +72,20 @@ def _side(program):
 @pytest.mark.parametrize("path", GOLDEN, ids=[p.stem for p in GOLDEN])
 def test_vulkan_glsl_every_form_is_accepted_by_glslang_for_vulkan(path):
     program = _program(path)
-    for form, stage in (("fragment", "frag"), ("compute", "comp"), ("points", "comp")):
+    made = {}
+    for form in ("fragment", "compute", "points"):
         res = emit_glsl(program, form=form, dialect="vulkan", context=CONTEXT)
         assert "layout(push_constant)" in res.source or form == "fragment"
         assert not re.search(r"^uniform (int|uint|vec3|vec4) ", res.source, re.M), form
-        assert_vulkan_glsl_ok(res.source, stage)
+        made[form] = res.source
     res = emit_glsl(program, form="function", dialect="vulkan", context=CONTEXT)
-    assert_vulkan_glsl_ok(harness(res.source, res.interface["function"]), "frag")
+    made["function"] = harness(res.source, res.interface["function"])
     res = emit_glsl(program, form="functions", dialect="vulkan", context=CONTEXT)
     every = functions_harness(res.source, "450", [f["name"] for f in res.interface["functions"]])
-    assert_vulkan_glsl_ok(every.replace("\nout vec4", "\nlayout(location = 0) out vec4"), "frag")
+    made["functions"] = every.replace("\nout vec4", "\nlayout(location = 0) out vec4")
+    # a fragment and a compute shader a glslang run (one a stage: two of one stage would be linked)
+    for frag, comp in (("fragment", "compute"), ("function", "points"), ("functions", None)):
+        assert_vulkan_glsl_stages_ok({"frag": made[frag], **({"comp": made[comp]} if comp else {})})
     # the OpenGL dialect is what glslang -V refuses: the reason for the Vulkan one
     gl = emit_glsl(program, form="fragment", context=CONTEXT)
     if not gl.interface["uniforms"]:
