@@ -71,14 +71,20 @@ def _compiled_of(p) -> "_Compiled":
     return p.fast
 
 
-def parse_clean(p, text: str, file: str, first_line: int = 1):
+def parse_clean(p, text: str, file: str, first_line: int = 1, kept: list | None = None):
     """(the declarations, the comments) of ``text`` as matc.frontend.parser
     builds them with the Lark parser of ``p`` (a _Parser), lines counted
-    from ``first_line``; raises Unclean where Lark must parse it."""
+    from ``first_line``; raises Unclean where Lark must parse it.  ``kept``:
+    a list the tokens are read into first (same_code's stream of ``text``,
+    which the formatter then need not lex again)."""
     c = _compiled_of(p)
     comments: list = []
     try:
-        return _run(c, _tokens(c, p.nesting, text, file, first_line, comments), file), comments
+        tokens = _tokens(c, p.nesting, text, file, first_line, comments)
+        if kept is not None:
+            kept += tokens
+            tokens = kept
+        return _run(c, tokens, file), comments
     except Unclean:
         raise
     except Exception as e:          # a builder's: Lark's parse raises it again, where it belongs
@@ -330,16 +336,22 @@ def _tokens(c: _Compiled, nesting, text: str, file: str, first_line: int, commen
     yield ("$END",)
 
 
-def same_code(p, text: str, other: str, commas: bool = False) -> bool:
+def same_code(p, text: str, other: str, commas: bool = False, lexed=None) -> bool:
     """Whether ``other`` holds the tokens ``text`` does, as the parser reads
     them (types, the nesting watch's retyping included, and texts, in
     order) and the same comments (trailing blanks aside); read in step, so
     the first difference ends it; ``commas``: trailing commas aside
-    (_same_but_trailing_commas).  Raises Unclean where parse_clean would."""
+    (_same_but_trailing_commas); ``lexed``: (the tokens, the comments) of
+    ``text`` where a clean parse kept them (parse_clean's ``kept``).
+    Raises Unclean where parse_clean would."""
     c = _compiled_of(p)
-    ca: list = []
     cb: list = []
-    xs, ys = _tokens(c, p.nesting, text, "", 1, ca), _tokens(c, p.nesting, other, "", 1, cb)
+    if lexed is None:
+        ca: list = []
+        xs = _tokens(c, p.nesting, text, "", 1, ca)
+    else:
+        xs, ca = iter(lexed[0]), lexed[1]
+    ys = _tokens(c, p.nesting, other, "", 1, cb)
     if commas:
         if not _same_but_trailing_commas(xs, ys):
             return False

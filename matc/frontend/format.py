@@ -167,9 +167,10 @@ def _format(text: str, path: str, chunks=None, parsed=None, tree: bool = True, l
     from matc.frontend.parser import parse, same_code
     from matc.frontend.chunks import parse_chunked
 
-    def parse_of(t: str, cache):
-        return parse(t, path) if cache is None else parse_chunked(t, path, cache)
-    module, diags = parse_of(text, chunks and chunks[0]) if parsed is None else (parsed, [])
+    def parse_of(t: str, cache, kept=None):
+        return parse(t, path, kept=kept) if cache is None else parse_chunked(t, path, cache)
+    kept: list = []     # the text's tokens, which same_code then need not lex again
+    module, diags = parse_of(text, chunks and chunks[0], kept) if parsed is None else (parsed, [])
     if diags or module is None:
         raise MatcError(diags or [diag("E100", f"{path} cannot be parsed")])
     try:
@@ -186,7 +187,7 @@ def _format(text: str, path: str, chunks=None, parsed=None, tree: bool = True, l
         # what was given is its own layout (most of an edited document is): the
         # layout parses to the same tree and comments, being the same text
         return result, module
-    if not tree and same_code(text, result, commas=True):
+    if not tree and same_code(text, result, commas=True, lexed=(kept, module.comments) if kept else None):
         # the layout holds the same tokens as the text (only white space
         # moved, and trailing commas that the grammar reads to the same
         # tree): it parses to the same tree, and lexing it is cheaper than

@@ -416,7 +416,7 @@ def lex_layout(text: str, line: int = 1, code: bool = False) -> list:
                     for t in p.lark.lex(text, dont_ignore=True) if not (code and t.type == "WS")]
 
 
-def same_code(text: str, other: str, commas: bool = False) -> bool:
+def same_code(text: str, other: str, commas: bool = False, lexed=None) -> bool:
     """Whether ``other`` holds the tokens ``text`` does, as the parser reads
     them (their types, the nesting watch's retyping included, and their
     texts, in order), and the same comments (trailing blanks aside), ``text``
@@ -424,13 +424,15 @@ def same_code(text: str, other: str, commas: bool = False) -> bool:
     ``text``, positions aside (the parse is a function of that sequence).
     False where that cannot be told this way.  ``commas``: also where they
     differ only by trailing commas of argument lists, parameters and lists
-    (which the grammar reads to the same tree: fast_build._same_but_trailing_commas)."""
+    (which the grammar reads to the same tree: fast_build._same_but_trailing_commas).
+    ``lexed``: (the tokens parse kept of ``text``, its module's comments),
+    which saves lexing ``text`` again."""
     from matc.frontend.fast_build import same_code as same
     if not commas and text.count(",") != other.count(","):
         return False        # told at once: a layout that adds or drops trailing commas
     with _in_use() as p:
         try:
-            return same(p, text, other, commas)
+            return same(p, text, other, commas, lexed)
         except Unclean:
             return False
 
@@ -692,16 +694,21 @@ class _Recovery:
         return True  # Recovery 3: drop the token.
 
 
-def parse(text: str, file: str = "<input>", first_line: int = 1) -> tuple[Optional[A.Module], list[Diagnostic]]:
+def parse(text: str, file: str = "<input>", first_line: int = 1,
+          kept: Optional[list] = None) -> tuple[Optional[A.Module], list[Diagnostic]]:
     """Parse ``text``; returns the module (None if nothing could be recovered)
     and the syntax diagnostics, in source order.  ``first_line``: the line
     the text starts at in its file (a declaration parsed on its own).
+    ``kept``: a list left holding the tokens of a clean parse, for
+    same_code's ``lexed`` (left empty where Lark parsed the text).
     Re-entrant and thread-safe: every parse has a _Parser of its own."""
     diags: list[Diagnostic] = []
     with _in_use() as p:
         try:
-            items, comments = parse_clean(p, text, file, first_line)
+            items, comments = parse_clean(p, text, file, first_line, kept)
         except Unclean:     # a syntax error, or E109: Lark parses it, with the recovery
+            if kept is not None:
+                kept.clear()
             items = _items(p, text, file, first_line, diags)
             if items is None:
                 return None, sorted(diags, key=lambda d: (d.span.line, d.span.col))
