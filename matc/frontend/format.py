@@ -174,7 +174,7 @@ def _format(text: str, path: str, chunks=None, parsed=None, tree: bool = True, l
     if diags or module is None:
         raise MatcError(diags or [diag("E100", f"{path} cannot be parsed")])
     try:
-        lay = _Layout(text, module, line)
+        lay = _Layout(text, module, line, kept if kept and line == 1 else None)
         lay.collect()
         lay.attach()
         result = lay.render()

@@ -46,10 +46,35 @@ _ATOMS = frozenset({A.Name, A.Number, A.HexColor, A.String})
 _NO_BOX = _Box(())     # the box of every anchor without comments (a tuple: never added to)
 
 
+def _with_comments(tokens: list, comments: list):
+    """lex_layout(text, code=True)'s stream from a clean parse's tokens
+    (the same matches: fast_build._tokens is lex_code's scan, with the
+    nesting watch's retyping, whose types the layout does not read) and its
+    comments, which the parse set aside, put back where they start."""
+    k, n = 0, len(comments)
+    for t in tokens:
+        if len(t) == 1:             # ("$END",)
+            break
+        while k < n and (comments[k].span.line, comments[k].span.col) < (t[2], t[3]):
+            yield _comment_token(comments[k])
+            k += 1
+        yield t
+    for c in comments[k:]:
+        yield _comment_token(c)
+
+
+def _comment_token(c: A.Comment) -> tuple:
+    s = c.span
+    return "COMMENT", c.text, s.line, s.col, s.end_line, s.end_col
+
+
 class CommentPlacement:
     """The tokens of one file, the anchors of its tree and its comments' places."""
 
-    def __init__(self, text: str, module: A.Module, line: int = 1):
+    def __init__(self, text: str, module: A.Module, line: int = 1, lexed: Optional[list] = None):
+        """``lexed``: the tokens a clean parse of ``text`` from line 1 kept
+        (matc.frontend.parser.parse's ``kept``), where the caller has them:
+        the text's tokens need not be lexed again."""
         self.text = text
         self.module = module
         # the line the text starts at in its file: a declaration laid out
@@ -60,7 +85,7 @@ class CommentPlacement:
         self.comment_toks: list[tuple[int, A.Comment]] = []   # (index of the next code token, comment)
         self.start_at: dict[tuple, int] = {}       # (line, column) -> index of the token starting there
         self.end_at: dict[tuple, int] = {}         # (end line, end column) -> index of the token ending there
-        self._lex()
+        self._lex(lexed)
         self.anchors: list[_Anchor] = []
         # token index -> the anchor that starts (ends) there, the first of the
         # shallowest (the one a comment there goes with)
@@ -79,11 +104,13 @@ class CommentPlacement:
         self.comment_lines = sorted(c.span.line for _, c in self.comment_toks)
 
     # ------------------------------------------------------------------ tokens
-    def _lex(self):
+    def _lex(self, lexed):
         from matc.frontend.parser import lex_layout
         pending: list[A.Comment] = []
         toks, start_at, end_at = self.toks, self.start_at, self.end_at
-        for tok in lex_layout(self.text, self.base, code=True):
+        stream = lex_layout(self.text, self.base, code=True) if lexed is None else \
+            _with_comments(lexed, self.module.comments)
+        for tok in stream:
             type_, value, line, col, end_line, end_col = tok
             if type_ == "COMMENT":
                 pending.append(A.Comment(value.rstrip(), new_span("", line, col, end_line, end_col)))
