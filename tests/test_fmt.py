@@ -305,3 +305,20 @@ def test_piece_by_piece_lays_out_again_only_what_changed():
     assert laid == ["material m7 {a=  7\noutput color(front: a)}\n"]
     with pytest.raises(MatcError):
         format_by_pieces("material m { a = }\n")
+
+
+def test_the_layout_reads_the_parse_s_tokens_as_its_own_lex():
+    """The layout takes a clean parse's tokens and comments
+    (format_comments._with_comments) for the stream lex_layout would give:
+    the same texts at the same places, comments where they start, every
+    comment included (a ramp, a string holding a hash, nested minus signs)."""
+    from matc.frontend.format_comments import _with_comments
+    from matc.frontend.parser import lex_layout, parse
+    text = ("# head\nmaterial m {  # after the brace\n  r = ramp(geometry(\"map_u\", \"map_v\", \"\"), channel: red, mode: linear) {\n"
+            "    0.0: rgb(0, 0, 0)  # a point\n    (0.5 * 2): rgb(1, 1, 1)\n  }\n"
+            "  output color(front: r * -(-min(1, 2)),  # trailing\n    back: \"s#t\")\n}\n# tail\n")
+    kept: list = []
+    module, diags = parse(text, "m.mat", kept=kept)
+    assert not diags and kept and len(module.comments) == 5
+    ours = [t[1:] for t in _with_comments(kept, module.comments)]
+    assert ours == [t[1:] for t in lex_layout(text, 1, code=True)]
