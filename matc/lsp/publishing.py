@@ -24,34 +24,6 @@ def _key(d, path: str, lines) -> Optional[tuple]:
     return d, tuple(texts)
 
 
-class Published:
-    """By path: each diagnostic's JSON form as last published, by _key."""
-
-    def __init__(self):
-        self._kept: dict[str, dict] = {}
-
-    def forms(self, path: str, diags, lines, convert: Callable) -> list:
-        """The JSON forms of ``diags`` (``convert`` makes one) in the text of
-        ``lines``; those of the last call for ``path`` are used again where
-        the key matches, and only this call's are kept (bounded by one
-        publication).  Two equal findings in one call are converted twice
-        (rare): a lookup less for each of the others."""
-        old, new, out = self._kept.get(path, {}), {}, []
-        for d in diags:
-            key = _key(d, path, lines)
-            got = None if key is None else old.get(key)
-            if got is None:
-                got = convert(d)
-            if key is not None:
-                new[key] = got
-            out.append(got)
-        self._kept[path] = new
-        return out
-
-    def forget(self, path: str):
-        self._kept.pop(path, None)
-
-
 class Memo:
     """By path: what ``make`` made of each item of the last call, so that a
     call after an edit makes only what the edit changed (bounded by one
@@ -62,16 +34,33 @@ class Memo:
     def __init__(self):
         self._kept: dict[str, dict] = {}
 
-    def of(self, path: str, items, make: Callable) -> list:
+    def of(self, path: str, items, make: Callable, key: Optional[Callable] = None) -> list:
+        """``make(x)`` of each of ``items``, the last call's where ``key(x)``
+        (``x`` itself by default) matches; a key of None is neither looked up
+        nor kept."""
         old, new, out = self._kept.get(path, {}), {}, []
         for x in items:
-            got = old.get(x)
+            k = x if key is None else key(x)
+            got = None if k is None else old.get(k)
             if got is None:
                 got = make(x)
-            new[x] = got
+            if k is not None:
+                new[k] = got
             out.append(got)
         self._kept[path] = new
         return out
 
     def forget(self, path: str):
         self._kept.pop(path, None)
+
+
+class Published(Memo):
+    """By path: each diagnostic's JSON form as last published, by _key."""
+
+    def forms(self, path: str, diags, lines, convert: Callable) -> list:
+        """The JSON forms of ``diags`` (``convert`` makes one) in the text of
+        ``lines``; those of the last call for ``path`` are used again where
+        the key matches, and only this call's are kept (bounded by one
+        publication).  Two equal findings in one call are converted twice
+        (rare): a lookup less for each of the others."""
+        return self.of(path, diags, convert, key=lambda d: _key(d, path, lines))
