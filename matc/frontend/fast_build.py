@@ -98,9 +98,29 @@ class _Compiled:
         self.match, self.kinds, self.keywords, self.watched_names = match, kinds, keywords, watched_names
         self.newline_types, self.states, self.start, self.end = newline_types, states, start, end
         self.match_code = match         # the match the parse's lexer runs (see _skipping)
+        self.scan = partial(_matches, match)    # its matches one after another (_tokens)
         #: state below * width + state -> {token type: where its run of one-child reductions ends} (_unit_chain)
         self.chains: dict = {}
         self.width = max(states) + 1
+        #: the types _tokens yields as they are, noted by the watch: watched, on no
+        #: newline, nesting nothing (a NUMBER, a COMMA, ...)
+        self.plain = frozenset(t for t, k in kinds.items()
+                               if k is _WATCHED and t not in newline_types and t not in _STRUCTURAL)
+        #: "NAME" where a NAME that is no keyword is yielded as it is (plain,
+        #: not watched, on no newline; the string as the match's lastgroup gives it: told by ``is``)
+        self.names = next((t for t in kinds if t == "NAME"), None) \
+            if kinds.get("NAME") is _PLAIN and "NAME" not in newline_types and "NAME" not in watched_names else None
+
+
+def _matches(match, text: str):
+    """Each token's match where the last one ended (Unclean at a character no terminal takes)."""
+    pos, n = 0, len(text)
+    while pos < n:
+        m = match(text, pos)
+        if m is None:
+            raise Unclean()
+        yield m
+        pos = m.end()
 
 
 def _skipping(mre, lexer, kinds):
@@ -208,7 +228,11 @@ def _compile(p):
     start = lark.options.start[0]
     c = _Compiled(mres[0].match, kinds, keywords, watched_names, lexer.newline_types, states,
                   table.start_states[start], table.end_states[start])
-    c.match_code = _skipping(mres[0], lexer, kinds) or c.match
+    skipping = _skipping(mres[0], lexer, kinds)
+    if skipping is not None:
+        # it matches at every place (white space alone, or nothing, at worst):
+        # its search finds each match where the last ended, as a match there would
+        c.match_code, c.scan = skipping, skipping.__self__.finditer
     return c
 
 
@@ -296,26 +320,38 @@ def _tokens(c: _Compiled, nesting, text: str, file: str, first_line: int, commen
     column, end line, end column) a token, then ("$END",); comments into
     ``comments``; the nesting watch on the tokens Lark gives it, raising
     Unclean where it would raise (E109)."""
-    match, kinds, keywords, watched_names, newline_types = c.match_code, c.kinds, c.keywords, c.watched_names, \
-        c.newline_types
+    kinds, keywords, watched_names, newline_types = c.kinds, c.keywords, c.watched_names, c.newline_types
+    plain, names = c.plain, c.names
     line, line_start, pos, n = first_line, 0, 0, len(text)
     watch = _Watch(nesting, text)
-    while pos < n:
-        m = match(text, pos)
-        if m is None:
-            raise Unclean()
+    # one match a token, each where the last ended: a match of no token (white
+    # space alone, or nothing) is the text's end or a character no terminal takes
+    for m in c.scan(text):
         type_, end = m.lastgroup, m.end()
-        value = m.group(type_) if type_ is not None else ""
-        if end - len(value) != pos:     # white space skipped in the same match: its lines counted
-            k = text.rfind("\n", pos, end - len(value))
-            if k >= 0:
-                line += text.count("\n", pos, k + 1)
-                line_start = k + 1
-            pos = end - len(value)
-        if type_ is None:
+        if type_ is None:           # white space alone: at the end, or before a character no terminal takes
             if end < n:
                 raise Unclean()
             break
+        value = m.group(type_)
+        start = end - len(value)
+        if start != pos:            # white space skipped in the same match: its lines counted
+            k = text.rfind("\n", pos, start)
+            if k >= 0:
+                line += text.count("\n", pos, k + 1)
+                line_start = k + 1
+            pos = start
+        # the commonest first, as the general case below does them: a token
+        # the watch only notes (the watch's step written here: a call less a
+        # token), a NAME that is no keyword
+        if type_ in plain:
+            watch.prev_type, watch.prev_end, watch.minus = type_, end, 0
+            yield type_, value, line, pos - line_start + 1, line, end - line_start + 1
+            pos = end
+            continue
+        if type_ is names and value not in keywords:
+            yield type_, value, line, pos - line_start + 1, line, end - line_start + 1
+            pos = end
+            continue
         kind = kinds[type_]
         line0, col0 = line, pos - line_start + 1
         if type_ in newline_types:
