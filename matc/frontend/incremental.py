@@ -51,7 +51,9 @@ class _Kept:
     lowering: list              # the diagnostics its lowering added
     used_imports: set
     findings: Optional[list] = None     # graph_findings(material), once asked
-    movable: bool = True
+    #: whether it may be used at another line (_movable), told when first
+    #: asked: an open asks it of no material (~1.5 % of a big file's lint)
+    movable: Optional[bool] = None
 
 
 class Session:
@@ -100,7 +102,7 @@ class Session:
         seen = self._seen.setdefault(path, {})
         kept = self._kept.get(path, {}).get(key) or seen.get(key)
         line = item.span.line
-        if kept is not None and (kept.line == line or kept.movable and kept.findings is not None):
+        if kept is not None and (kept.line == line or kept.findings is not None and _movable(kept, path)):
             seen[key] = kept
             self._now[id(kept.material)] = (kept, line - kept.line, path)
             diags += moved(kept.lowering, path, line - kept.line, kept.line, kept.end_line)
@@ -114,7 +116,6 @@ class Session:
         finally:
             used, scope.used_imports = scope.used_imports, outer | scope.used_imports
         kept = _Kept(line, item.span.end_line, material, diags[before:], used)
-        kept.movable = _inside(kept.lowering, path, kept)
         seen[key] = kept
         self._now[id(material)] = (kept, 0, path)
         return material
@@ -128,7 +129,6 @@ class Session:
         if kept.findings is None:
             self.check()
             kept.findings = compute()       # of the material as lowered, at kept.line
-            kept.movable = kept.movable and _inside(kept.findings, path, kept)
         return moved(kept.findings, path, shift, kept.line, kept.end_line)
 
 
@@ -224,6 +224,14 @@ def file_stamp(real: str) -> tuple:
     except OSError:
         return (real, None)
     return (real, st.st_size, st.st_mtime_ns)
+
+
+def _movable(kept: _Kept, path: str) -> bool:
+    """Whether the material's lowering and findings (made) may be moved to
+    another line with it: each place they name is inside it (_inside)."""
+    if kept.movable is None:
+        kept.movable = _inside(kept.lowering, path, kept) and _inside(kept.findings, path, kept)
+    return kept.movable
 
 
 def _inside(diags, path: str, kept: _Kept) -> bool:

@@ -45,7 +45,10 @@ STOP_S = 2.0
 WARM = 2
 #: A document of this many characters or more is linted in shares at its open (Linters._sharers).
 SPLIT_MIN_CHARS = 40_000
-_MATERIAL_NAME = re.compile(r"^material\b[ \t]*([A-Za-z_][A-Za-z0-9_]*)?", re.M)
+# at a line's start, found by the newline before it (the text's first line
+# given one too): a literal first character the scan looks for at C speed,
+# where ``^`` in MULTILINE mode is tried at every character (0.7 -> 0.15 ms of 5,000 lines)
+_MATERIAL_NAME = re.compile(r"\nmaterial\b[ \t]*([A-Za-z_][A-Za-z0-9_]*)?")
 
 
 def shareable(text: str, path: str) -> bool:
@@ -55,7 +58,7 @@ def shareable(text: str, path: str) -> bool:
     from matc.system.inputs import kind_by_extension
     if kind_by_extension(path) not in (None, "mat"):
         return False
-    names = _MATERIAL_NAME.findall(text)
+    names = _MATERIAL_NAME.findall("\n" + text)
     return "" not in names and len(set(names)) == len(names)
 
 
@@ -204,13 +207,13 @@ class Linters:
         (merged); None where a share cannot be parsed apart (a syntax error):
         then the document is linted whole, by the first of them, from now on."""
         self.split[path] = ws
-        replies = await self._on_shares(ws, {"text": text, "path": path}, path)
-        if replies is None:
-            return None
-        parts = []
-        for k, r in enumerate(replies):
+        parts: list = [None] * len(ws)
+
+        def read(k: int, r: dict):      # as it comes: the slower shares are still linting
             got = self.read.of(f"{path}\0{k}", r["diagnostics"], lambda t: decode(json.loads(t)))
-            parts.append((got[:r["here"]], got[r["here"]:]))
+            parts[k] = (got[:r["here"]], got[r["here"]:])
+        if await self._on_shares(ws, {"text": text, "path": path}, path, read) is None:
+            return None
         return merged(parts)
 
     async def format(self, text: str, path: str, lines, in_server):
@@ -227,17 +230,21 @@ class Linters:
             return await in_server(text, path, lines)
         return reply["pieces"]
 
-    async def _on_shares(self, ws: list, message: dict, path: str) -> Optional[list]:
-        """Each process's reply to the job for its share (k of len(ws)); None
-        where one cannot do its share apart (a syntax error, a declaration
+    async def _on_shares(self, ws: list, message: dict, path: str, each=None) -> Optional[list]:
+        """Each process's reply to the job for its share (k of len(ws)), each
+        one handed to ``each(k, reply)`` as it comes (not one that is unshared);
+        None where one cannot do its share apart (a syntax error, a declaration
         starting on the line one ends), and the document is done whole from then on."""
         async def share(k: int, w: _Worker):
             await w.lock.acquire()
             w.sharing = True
             try:
-                return await self._run_on(w, {**message, "share": [k, len(ws)]}, path)
+                reply = await self._run_on(w, {**message, "share": [k, len(ws)]}, path)
             finally:
                 w.sharing = False
+            if each is not None and not reply.get("unshared"):
+                each(k, reply)
+            return reply
         replies = await asyncio.gather(*(share(k, w) for k, w in enumerate(ws)))
         self.last[path] = ws[0]
         if any(r.get("unshared") for r in replies):
