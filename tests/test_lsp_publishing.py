@@ -57,6 +57,31 @@ def test_a_memo_makes_only_what_the_last_call_did_not_have():
     assert memo.of("p", ["c"], lambda x: made.append(x) or x.upper()) == ["C"] and made[-1] == "c"
 
 
+def test_what_a_memo_made_ahead_is_used_by_its_next_call_alone():
+    from matc.lsp.publishing import Memo
+    memo, made = Memo(), []
+    memo.of("p", ["a"], lambda x: made.append(x) or x.upper())
+    memo.ahead("p", ["a", "b", "c"], lambda x: made.append(x) or x.upper())    # "a" is the last call's
+    assert made == ["a", "b", "c"]
+    assert memo.of("p", ["c", "a", "d"], lambda x: made.append(x) or x.upper()) == ["C", "A", "D"]
+    assert made == ["a", "b", "c", "d"]
+    # "b", made ahead but not used by that call, is not kept; nor is what was made ahead of a forgotten path
+    assert memo.of("p", ["b"], lambda x: made.append(x) or x.upper()) == ["B"] and made[-1] == "b"
+    memo.ahead("p", ["e"], lambda x: made.append(x) or x.upper())
+    memo.forget("p")
+    assert memo.of("p", ["e"], lambda x: made.append(x) or x.upper()) == ["E"] and made[-2:] == ["e", "e"]
+
+
+def test_forms_made_ahead_are_the_forms_of_the_published_text():
+    sent = Published()
+    diags, want = _fresh(TEXT)
+    st, conv = State(1, TEXT, PATH), default_converter()
+    sent.forms_ahead(PATH, diags[:2], st.lines, lambda d: lsp_json(d, st, conv))
+    calls = []
+    got = sent.forms(PATH, diags, st.lines, lambda d: calls.append(d) or lsp_json(d, st, conv))
+    assert got == want and calls == diags[2:]
+
+
 def test_a_findings_json_written_directly_is_the_converters_form_of_it(tmp_path):
     """lsp_json writes a finding whose notes are all in the document itself;
     it is what the protocol's converter makes of to_lsp's, key for key."""

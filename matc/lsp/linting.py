@@ -172,13 +172,15 @@ class Linters:
         await w.lock.acquire()
         return w
 
-    async def lint(self, text: str, path: str, in_server) -> list:
+    async def lint(self, text: str, path: str, in_server, ahead=None) -> list:
         """matc lint's diagnostics of the text (matc.lsp.lint_worker.lint);
         ``in_server`` (an awaitable function of text and path) lints where no
-        process can be started (a frozen interpreter, a sandbox)."""
+        process can be started (a frozen interpreter, a sandbox); ``ahead``
+        (where given) is handed each share's findings as they come, the
+        others still linting (the server converts them meanwhile)."""
         sharers = self._sharers(text, path)
         if sharers:
-            got = await self._lint_shares(text, path, sharers)
+            got = await self._lint_shares(text, path, sharers, ahead)
             if got is not None:
                 return got
         reply = await self._job({"text": text, "path": path}, path, False)
@@ -202,7 +204,7 @@ class Linters:
         free = [w for w in self.workers if not w.lock.locked()]
         return free[:MAX_SHARES] if len(free) >= 2 else None
 
-    async def _lint_shares(self, text: str, path: str, ws: list) -> Optional[list]:
+    async def _lint_shares(self, text: str, path: str, ws: list, ahead=None) -> Optional[list]:
         """The text's diagnostics, a share linted by each process and merged
         (merged); None where a share cannot be parsed apart (a syntax error):
         then the document is linted whole, by the first of them, from now on."""
@@ -212,6 +214,8 @@ class Linters:
         def read(k: int, r: dict):      # as it comes: the slower shares are still linting
             got = self.read.of(f"{path}\0{k}", r["diagnostics"], lambda t: decode(json.loads(t)))
             parts[k] = (got[:r["here"]], got[r["here"]:])
+            if ahead is not None and not all(parts):
+                ahead(got)
         if await self._on_shares(ws, {"text": text, "path": path}, path, read) is None:
             return None
         return merged(parts)

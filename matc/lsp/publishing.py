@@ -33,15 +33,19 @@ class Memo:
 
     def __init__(self):
         self._kept: dict[str, dict] = {}
+        self._ahead: dict[str, dict] = {}       # path -> what ahead() made for the next call
 
     def of(self, path: str, items, make: Callable, key: Optional[Callable] = None) -> list:
         """``make(x)`` of each of ``items``, the last call's where ``key(x)``
-        (``x`` itself by default) matches; a key of None is neither looked up
-        nor kept."""
+        (``x`` itself by default) matches, or what ahead() made since; a key
+        of None is neither looked up nor kept."""
         old, new, out = self._kept.get(path, {}), {}, []
+        early = self._ahead.pop(path, None) or {}
         for x in items:
             k = x if key is None else key(x)
             got = None if k is None else old.get(k)
+            if got is None and k is not None:
+                got = early.get(k)
             if got is None:
                 got = make(x)
             if k is not None:
@@ -50,8 +54,19 @@ class Memo:
         self._kept[path] = new
         return out
 
+    def ahead(self, path: str, items, make: Callable, key: Optional[Callable] = None):
+        """``make(x)`` of those of ``items`` the last call has not, made now
+        for the next call (while the lint process's other shares still lint,
+        say); only what that call uses is kept after it."""
+        old, early = self._kept.get(path, {}), self._ahead.setdefault(path, {})
+        for x in items:
+            k = x if key is None else key(x)
+            if k is not None and k not in old and k not in early:
+                early[k] = make(x)
+
     def forget(self, path: str):
         self._kept.pop(path, None)
+        self._ahead.pop(path, None)
 
 
 class Published(Memo):
@@ -64,3 +79,7 @@ class Published(Memo):
         publication).  Two equal findings in one call are converted twice
         (rare): a lookup less for each of the others."""
         return self.of(path, diags, convert, key=lambda d: _key(d, path, lines))
+
+    def forms_ahead(self, path: str, diags, lines, convert: Callable):
+        """forms() of ``diags`` made now, for the next call of forms()."""
+        self.ahead(path, diags, convert, key=lambda d: _key(d, path, lines))

@@ -183,18 +183,35 @@ class MatcServer(LanguageServer):
             await asyncio.sleep(delay)
             doc = self.workspace.get_text_document(uri)
             version, text = doc.version, doc.source
-            diags = await self.linters.lint(text, doc_path(uri), lambda t, p: self.on_worker(lint_in_server, t, p))
+            # the state the diagnostics are published in, made meanwhile (the
+            # worker thread's turn came ~3 ms after a lint on a loaded machine)
+            fresh = asyncio.ensure_future(self.on_worker(self._fresh_state, uri))
+            diags = await self.linters.lint(text, doc_path(uri), lambda t, p: self.on_worker(lint_in_server, t, p),
+                                            functools.partial(self._ahead, fresh, version))
+            st = await fresh
             doc = self.workspace.get_text_document(uri)
-            if doc.version != version or uri not in self.open_uris():
+            if doc.version != version or uri not in self.open_uris() or st.version != version:
                 return
-            self.states.pop(uri, None)
-            st = await self.on_worker(self.state, uri)
             st.diagnostics, st.diagnostics_of = diags, version
             self.publish(uri, st, diags, version)
         except asyncio.CancelledError:
             pass
         except Exception:       # a lint that fails must not end the server
             log_failure(self, "diagnostics")
+
+    def _fresh_state(self, uri: str) -> State:
+        self.states.pop(uri, None)
+        return self.state(uri)
+
+    def _ahead(self, fresh, version, diags: list):
+        """The JSON forms of a share's findings made while the other shares
+        lint (publish uses them: ~3 ms of a 5,000-line file's open)."""
+        if not fresh.done() or fresh.cancelled() or fresh.exception() is not None:
+            return
+        st = fresh.result()
+        if st.version == version:
+            conv = self.protocol._converter
+            self.sent.forms_ahead(st.path, diags[:MAX_PUBLISHED], st.lines, lambda d: lsp_json(d, st, conv))
 
     def publish(self, uri: str, st: State, diags: list, version):
         """publishDiagnostics of ``diags``, made of each one's JSON text
