@@ -238,3 +238,38 @@ def test_white_space_is_taken_with_the_next_token_only_where_lark_would_skip_it(
     assert not FB._may_start(list(sre.parse(r"(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")), "\n")
     for pattern in (r"\s*x", r"[^a]", r" ", r"(?:a|\t)", r"\S?x"):     # could start with white space, or unsure
         assert any(FB._may_start(list(sre.parse(pattern)), c) for c in " \t")
+
+
+def test_each_rules_child_filter_is_lark_s():
+    """A reduction's filter, written out as code (fast_build._plan_code),
+    keeps, splices and pads each rule's children as Lark's own filter does:
+    the same list, and the same list object where Lark grows a child's in
+    place (an empty one passed over), for every empty or not spliced child."""
+    import copy
+    import itertools
+    from types import SimpleNamespace
+
+    import matc.frontend.fast_build as FB
+    from lark.parse_tree_builder import ChildFilterLALR, ChildFilterLALR_NoPlaceholders
+    with P._in_use() as p:
+        callbacks = p.lark.parser.parser.parser.callbacks
+    checked = 0
+    for rule, cb in callbacks.items():
+        if type(cb) not in (ChildFilterLALR, ChildFilterLALR_NoPlaceholders):
+            continue
+        plan = ([(i, bool(e), (rest[0] if rest else 0)) for i, e, *rest in cb.to_include],
+                getattr(cb, "append_none", 0) or 0)
+        spliced = [i for i, e, _ in plan[0] if e]
+        for fills in itertools.product([0, 2], repeat=len(spliced)):
+            ours = [f"c{k}" for k in range(len(rule.expansion))]
+            for i, n in zip(spliced, fills):
+                ours[i] = FB._Inline(f"{i}.{j}" for j in range(n))
+            theirs = [SimpleNamespace(children=FB._Inline(c)) if i in spliced else c for i, c in enumerate(ours)]
+            lark = copy.copy(cb)
+            lark.node_builder = lambda f: f
+            want = lark(theirs)
+            got = FB._with_plan(plan, lambda f, file: f, False)(list(ours), "a.mat")
+            assert got == want, (rule, fills)
+            assert [got is c for c in ours] == [want is getattr(c, "children", None) for c in theirs], (rule, fills)
+            checked += 1
+    assert checked > 30

@@ -286,29 +286,56 @@ def _reduction(rule, cb, builder):
 
 def _with_plan(plan, make, single: bool):
     """The reduction's function: Lark's child filter ``plan`` (None: every
-    child), then ``make`` (or, for ExpandSingleChild, a lone child itself)."""
+    child), then ``make`` (or, for ExpandSingleChild, a lone child itself).
+    A plan's steps are written out as the function's own code (_plan_code),
+    and a rule that keeps its children as they are is its builder itself: a
+    loop over the plan and a call less for each of the 42,000 reductions of
+    the 5,000-line bench file (its parse 95.2 -> 90.7 CPU ms, interleaved)."""
     if plan is None:
+        if not single:
+            return make             # the children as they are: no function between
         def run(s, file):
-            return s[0] if single and len(s) == 1 else make(s, file)
+            return s[0] if len(s) == 1 else make(s, file)
         return run
-    include, append_none = plan
+    scope = {"make": make}
+    exec(_plan_code(plan, single), scope)   # code made here, of the grammar's plan alone
+    return scope["run"]
 
-    def run(s, file):
-        filtered = []
-        for i, expand, add_none in include:
-            if add_none:
-                filtered += [None] * add_none
-            if expand:
-                if filtered:
-                    filtered += s[i]
-                else:               # left recursion: the list grows in place, as Lark's does
-                    filtered = s[i]
-            else:
-                filtered.append(s[i])
-        if append_none:
-            filtered += [None] * append_none
-        return filtered[0] if single and len(filtered) == 1 else make(filtered, file)
-    return run
+
+def _plan_code(plan, single: bool) -> str:
+    """The source of ``run(s, file)``: Lark's child filter (ChildFilterLALR:
+    each kept child appended, an inlined one's children spliced in, the one
+    a list starts with taken in place, as Lark's left recursion grows it;
+    placeholders None), step for step, then make (or a lone child itself)."""
+    include, append_none = plan
+    body, items = [], []            # items: what is appended next, as one list display
+    f = "none"                      # what is known of the list: "none" made yet, "some" in it, or not known
+
+    def flush():
+        nonlocal f
+        if items:
+            body.append(f"    f = [{', '.join(items)}]" if f == "none" else f"    f += ({', '.join(items)},)")
+            items.clear()
+            f = "some"
+    for i, expand, add_none in include:
+        items += ["None"] * add_none
+        if not expand:
+            items.append(f"s[{i}]")
+            continue
+        flush()
+        if f == "none":             # the child's list itself, grown in place from here
+            body.append(f"    f = s[{i}]")
+        elif f == "some":
+            body.append(f"    f += s[{i}]")
+        else:                       # an empty list so far is left for this one, as Lark's builder does
+            body.append(f"    if f:\n        f += s[{i}]\n    else:\n        f = s[{i}]")
+        f = "any"
+    items += ["None"] * append_none
+    flush()
+    if f == "none":
+        body.append("    f = []")
+    body.append("    return f[0] if len(f) == 1 else make(f, file)" if single else "    return make(f, file)")
+    return "def run(s, file):\n" + "\n".join(body) + "\n"
 
 
 def _inline(c, file):
