@@ -44,6 +44,8 @@ from matc.frontend.lower_constants import ConstantLowering
 from matc.frontend.lower_types import Builder, Env, ModuleScope, Thunk, _Fail, _is_placeholder, _suggest
 
 __all__ = ["Builder", "Env", "MaterialLowering", "ModuleScope", "Thunk"]
+#: the blend type of each operator (looked up by name, BlendType[...], at each of a file's thousands)
+_BLEND_TYPE = {sym: ir.BlendType[name] for sym, name in BLEND_SYMBOLS.items()}
 
 
 class MaterialLowering(BindingLowering, CallLowering, ConstantLowering):
@@ -275,7 +277,7 @@ class MaterialLowering(BindingLowering, CallLowering, ConstantLowering):
             b = yield (e.right, env, bld)
             if failed:
                 raise _Fail()
-            return bld.add(ir.Blender(ir.BlendType[BLEND_SYMBOLS[e.op]], a, b, None, span=e.span))
+            return bld.add(ir.Blender(_BLEND_TYPE[e.op], a, b, None, span=e.span))
         if isinstance(e, A.String):
             self.fail("E107", "a string is not a colour; strings name layers and labels", e.span)
         if isinstance(e, A.ListExpr):

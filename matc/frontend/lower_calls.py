@@ -190,9 +190,9 @@ class CallLowering:
         if e is None:
             return None
         k = p.kind
-        what = f"'{p.name}' of {call.func}()"
         if k == "frag":
             return (yield (e, env, bld))
+        what = f"'{p.name}' of {call.func}()"      # what the messages call it (not for a fragment's)
         if k == "sig":
             return (yield from self.signal_arg(e, env, bld, what))
         if k == "const":
