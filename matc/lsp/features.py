@@ -41,9 +41,14 @@ class Lines:
         return self.lines[line - 1] if 1 <= line <= len(self.lines) else ""
 
     def position(self, line: int, col: int) -> T.Position:
+        line, units = self.place(line, col)
+        return T.Position(line=line, character=units)
+
+    def place(self, line: int, col: int) -> tuple[int, int]:
+        """position() as (line, character), with no Position made (its
+        validators; two for each finding published)."""
         s = self.text_of(line)[:max(col - 1, 0)]
-        units = len(s) if s.isascii() else len(s.encode("utf-16-le")) // 2
-        return T.Position(line=max(line - 1, 0), character=units)
+        return max(line - 1, 0), len(s) if s.isascii() else len(s.encode("utf-16-le")) // 2
 
     def range(self, span: Span) -> T.Range:
         return T.Range(self.position(span.line, span.col), self.position(span.end_line, span.end_col))

@@ -268,8 +268,8 @@ def lsp_json(d, st: State, conv) -> str:
 
 
 def _range_data(lines: F.Lines, span) -> dict:
-    a, b = lines.position(span.line, span.col), lines.position(span.end_line, span.end_col)
-    return {"start": {"line": a.line, "character": a.character}, "end": {"line": b.line, "character": b.character}}
+    (a, i), (b, j) = lines.place(span.line, span.col), lines.place(span.end_line, span.end_col)
+    return {"start": {"line": a, "character": i}, "end": {"line": b, "character": j}}
 
 
 def log_failure(ls: LanguageServer, what: str):
