@@ -221,3 +221,25 @@ def test_replaced_is_dataclasses_replace_for_every_fragment_of_the_stdlib():
                     assert type(got) is type(want) and list(got.__dict__.items()) == list(want.__dict__.items())
                     assert got == want and hash(got) == hash(want) and got is not f
     assert len(seen) >= 8       # the stdlib reaches most fragment types
+
+
+def test_each_fragments_init_is_the_frozen_dataclasss():
+    """fragments._fast_init's __init__ takes the parameters the frozen
+    dataclass's takes (names, kinds, defaults) and fills the same fields in
+    the same order, for every fragment class; its instances stay frozen."""
+    import dataclasses
+    import inspect
+    classes = [c for c in vars(ir).values() if isinstance(c, type) and issubclass(c, ir.Fragment)]
+    assert len(classes) >= 16
+    for cls in classes:
+        # a subclass with no fields of its own gets the dataclass's generated __init__
+        ref = dataclasses.dataclass(frozen=True, eq=False, repr=False, match_args=False)(type("Ref", (cls,), {}))
+        assert ref.__init__ is not cls.__init__
+        mine, theirs = inspect.signature(cls.__init__), inspect.signature(ref.__init__)
+        assert [(p.name, p.kind, p.default) for p in mine.parameters.values()] == \
+            [(p.name, p.kind, p.default) for p in theirs.parameters.values()], cls
+        args = {p: k for k, p in enumerate(list(mine.parameters)[1:])}      # a value of its own for each
+        got, want = cls(**args), ref(**args)
+        assert list(vars(got).items()) == list(vars(want).items()), cls
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            got.span = None

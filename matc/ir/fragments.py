@@ -160,7 +160,42 @@ def _meta():
 # Fragment classes are frozen dataclasses whose __eq__, __hash__ and __repr__
 # are written once here instead of generated per class: generating them costs
 # ~1 ms a class at import, and every `matc lint` pays for it.
-_fragment = dataclass(frozen=True, eq=False, repr=False, match_args=False)
+_dataclass = dataclass(frozen=True, eq=False, repr=False, match_args=False)
+
+
+def _fragment(cls):
+    """The frozen dataclass, with _fast_init's __init__."""
+    cls = _dataclass(cls)
+    cls.__init__ = _fast_init(cls)
+    return cls
+
+
+def _fast_init(cls):
+    """An __init__ that fills the fragment's __dict__ as the frozen
+    dataclass's does (its parameters, its fields in their order), without
+    an object.__setattr__ a field: 1.4-1.6 -> ~0.6 us a fragment, thousands
+    of them a material (ramp_point and replaced skip it too).  The
+    dataclass's own where a field is not that plain (a default factory, a
+    field outside __init__, a __post_init__)."""
+    import dataclasses
+    fields = dataclasses.fields(cls)
+    if hasattr(cls, "__post_init__") or any(not f.init or f.default_factory is not dataclasses.MISSING
+                                             for f in fields):
+        return cls.__init__
+    scope: dict = {}
+
+    def param(f) -> str:
+        if f.default is dataclasses.MISSING:
+            return f.name
+        scope[f"_default_{f.name}"] = f.default
+        return f"{f.name}=_default_{f.name}"
+    std, kw = [param(f) for f in fields if not f.kw_only], [param(f) for f in fields if f.kw_only]
+    params = ", ".join(["self", *std, *(["*", *kw] if kw else [])])
+    body = "".join(f"    d[{f.name!r}] = {f.name}\n" for f in fields)
+    exec(f"def __init__({params}):\n    d = self.__dict__\n{body}", scope)    # made of the fields' names alone
+    init = scope["__init__"]
+    init.__qualname__, init.__module__ = f"{cls.__qualname__}.__init__", cls.__module__
+    return init
 
 
 @_fragment
