@@ -188,9 +188,11 @@ class MatcServer(LanguageServer):
             fresh = asyncio.ensure_future(self.on_worker(self._fresh_state, uri))
             diags = await self.linters.lint(text, doc_path(uri), lambda t, p: self.on_worker(lint_in_server, t, p),
                                             functools.partial(self._ahead, fresh, version))
-            st = await fresh
             doc = self.workspace.get_text_document(uri)
-            if doc.version != version or uri not in self.open_uris() or st.version != version:
+            if doc.version != version or uri not in self.open_uris():
+                return
+            st = await fresh
+            if st is None or st.version != version:     # closed or edited meanwhile
                 return
             st.diagnostics, st.diagnostics_of = diags, version
             self.publish(uri, st, diags, version)
@@ -199,7 +201,10 @@ class MatcServer(LanguageServer):
         except Exception:       # a lint that fails must not end the server
             log_failure(self, "diagnostics")
 
-    def _fresh_state(self, uri: str) -> State:
+    def _fresh_state(self, uri: str) -> Optional[State]:
+        """A new state of the open document (None once it is closed)."""
+        if uri not in self.open_uris():
+            return None
         self.states.pop(uri, None)
         return self.state(uri)
 
@@ -209,7 +214,7 @@ class MatcServer(LanguageServer):
         if not fresh.done() or fresh.cancelled() or fresh.exception() is not None:
             return
         st = fresh.result()
-        if st.version == version:
+        if st is not None and st.version == version:
             conv = self.protocol._converter
             self.sent.forms_ahead(st.path, diags[:MAX_PUBLISHED], st.lines, lambda d: lsp_json(d, st, conv))
 
