@@ -160,6 +160,26 @@ def test_an_edit_relints_only_the_material_it_touched_and_moves_the_others(tmp_p
     assert s.lowered == 61 and key(got) == key(lsp_lint(edited.replace("x * c", "x * c * 2"), path))
 
 
+@pytest.mark.parametrize("settled", [False, True])
+def test_what_a_moving_edit_asks_is_told_then_or_between_jobs_alike(tmp_path, settled):
+    """A kept material's movable is told by the first edit that moves it, or
+    before by settle() (a lint process with no job waiting), the same; a
+    settle() told work came does nothing."""
+    path, s = str(tmp_path / "big.mat"), Session()
+    text = big(12)
+    with s.active():
+        lsp_lint(text, path)
+    s.settle(lambda: True)
+    assert all(k.movable is None for k in s._kept[path].values())
+    if settled:
+        s.settle(lambda: False)
+        assert all(k.movable is not None for k in s._kept[path].values())
+    edited = text.replace("material m0 {", "\nmaterial m0 {")       # every material a line further down
+    with s.active():
+        got = lsp_lint(edited, path)
+    assert s.lowered == 12 and key(got) == key(lsp_lint(edited, path))
+
+
 def test_a_format_after_a_lint_lays_out_the_lints_parse_and_parses_nothing(tmp_path):
     from matc.frontend.format import format_source
     from matc.frontend.format_pieces import PieceCache

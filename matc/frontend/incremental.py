@@ -52,7 +52,8 @@ class _Kept:
     used_imports: set
     findings: Optional[list] = None     # graph_findings(material), once asked
     #: whether it may be used at another line (_movable), told when first
-    #: asked: an open asks it of no material (~1.5 % of a big file's lint)
+    #: asked or between jobs (Session.settle): an open asks it of no
+    #: material (~1.5 % of a big file's lint)
     movable: Optional[bool] = None
 
 
@@ -66,6 +67,7 @@ class Session:
         self.cancelled = False
         self.share: Optional[tuple] = None      # (path, k, n): parse only share k of n of that file (chunks.share_of)
         self.lowered = 0                        # materials lowered, not reused: for tests and benchmarks
+        self._unsettled = False                 # kept materials settle() may not have told yet
 
     @contextlib.contextmanager
     def active(self):
@@ -79,6 +81,7 @@ class Session:
             _ACTIVE.reset(token)
             for path, used in self._seen.items():   # a cancelled run keeps what it had too
                 self._kept[path] = used if done else {**self._kept.get(path, {}), **used}
+            self._unsettled = self._unsettled or bool(self._seen)
             self._seen.clear()
             self._now.clear()
 
@@ -93,6 +96,20 @@ class Session:
     def forget(self, path: str):
         self._kept.pop(path, None)
         self.chunks.forget(path)
+
+    def settle(self, busy) -> None:
+        """Tell what an edit that moves lines will ask of each kept material
+        (_movable), until ``busy()`` says work came: a process with nothing
+        to do does it between jobs, not in the lint that first needs it."""
+        if not self._unsettled:
+            return
+        for path, kept in list(self._kept.items()):
+            for k in list(kept.values()):
+                if busy():
+                    return
+                if k.movable is None and k.findings is not None:
+                    _movable(k, path)
+        self._unsettled = False
 
     def lower(self, item, path: str, key: tuple, diags: list, scope, run):
         """The lowering of the material ``item`` (``run()`` makes it), kept

@@ -175,10 +175,13 @@ def _forget(path: str, session, pieces, texts) -> None:
         texts.forget(key)
 
 
-def _next_job(jobs, passes):
-    """The next job (None: no more), the collector's pass made while none comes (matc.system.collector.Deferred)."""
+def _next_job(jobs, passes, session):
+    """The next job (None: no more); while none comes, what a later edit
+    would ask of the session's materials told (Session.settle) and the
+    collector's pass made (matc.system.collector.Deferred)."""
     import queue
     from matc.system.collector import IDLE_S
+    session.settle(lambda: not jobs.empty())
     while passes.due:
         try:
             return jobs.get(timeout=IDLE_S)
@@ -233,7 +236,7 @@ def main() -> None:
             jobs.put(None)
     reading = threading.Thread(target=read, daemon=True, name="matc-lint-read")
     reading.start()
-    while (job := _next_job(jobs, passes)) is not None:
+    while (job := _next_job(jobs, passes, session)) is not None:
         if "forget" in job:
             _forget(job["forget"], session, pieces, texts)
             continue
