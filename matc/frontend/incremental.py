@@ -51,7 +51,10 @@ class _Kept:
     lowering: list              # the diagnostics its lowering added
     used_imports: set
     findings: Optional[list] = None     # graph_findings(material), once asked
-    movable: bool = True
+    #: whether it may be used at another line (_movable), told when first
+    #: asked or between jobs (Session.settle): an open asks it of no
+    #: material (~1.5 % of a big file's lint)
+    movable: Optional[bool] = None
 
 
 class Session:
@@ -64,6 +67,7 @@ class Session:
         self.cancelled = False
         self.share: Optional[tuple] = None      # (path, k, n): parse only share k of n of that file (chunks.share_of)
         self.lowered = 0                        # materials lowered, not reused: for tests and benchmarks
+        self._unsettled = False                 # kept materials settle() may not have told yet
 
     @contextlib.contextmanager
     def active(self):
@@ -77,6 +81,7 @@ class Session:
             _ACTIVE.reset(token)
             for path, used in self._seen.items():   # a cancelled run keeps what it had too
                 self._kept[path] = used if done else {**self._kept.get(path, {}), **used}
+            self._unsettled = self._unsettled or bool(self._seen)
             self._seen.clear()
             self._now.clear()
 
@@ -92,6 +97,20 @@ class Session:
         self._kept.pop(path, None)
         self.chunks.forget(path)
 
+    def settle(self, busy) -> None:
+        """Tell what an edit that moves lines will ask of each kept material
+        (_movable), until ``busy()`` says work came: a process with nothing
+        to do does it between jobs, not in the lint that first needs it."""
+        if not self._unsettled:
+            return
+        for path, kept in list(self._kept.items()):
+            for k in list(kept.values()):
+                if busy():
+                    return
+                if k.movable is None and k.findings is not None:
+                    _movable(k, path)
+        self._unsettled = False
+
     def lower(self, item, path: str, key: tuple, diags: list, scope, run):
         """The lowering of the material ``item`` (``run()`` makes it), kept
         by ``key`` (its text and what else it depends on): its diagnostics
@@ -100,7 +119,7 @@ class Session:
         seen = self._seen.setdefault(path, {})
         kept = self._kept.get(path, {}).get(key) or seen.get(key)
         line = item.span.line
-        if kept is not None and (kept.line == line or kept.movable and kept.findings is not None):
+        if kept is not None and (kept.line == line or kept.findings is not None and _movable(kept, path)):
             seen[key] = kept
             self._now[id(kept.material)] = (kept, line - kept.line, path)
             diags += moved(kept.lowering, path, line - kept.line, kept.line, kept.end_line)
@@ -114,7 +133,6 @@ class Session:
         finally:
             used, scope.used_imports = scope.used_imports, outer | scope.used_imports
         kept = _Kept(line, item.span.end_line, material, diags[before:], used)
-        kept.movable = _inside(kept.lowering, path, kept)
         seen[key] = kept
         self._now[id(material)] = (kept, 0, path)
         return material
@@ -128,7 +146,6 @@ class Session:
         if kept.findings is None:
             self.check()
             kept.findings = compute()       # of the material as lowered, at kept.line
-            kept.movable = kept.movable and _inside(kept.findings, path, kept)
         return moved(kept.findings, path, shift, kept.line, kept.end_line)
 
 
@@ -224,6 +241,14 @@ def file_stamp(real: str) -> tuple:
     except OSError:
         return (real, None)
     return (real, st.st_size, st.st_mtime_ns)
+
+
+def _movable(kept: _Kept, path: str) -> bool:
+    """Whether the material's lowering and findings (made) may be moved to
+    another line with it: each place they name is inside it (_inside)."""
+    if kept.movable is None:
+        kept.movable = _inside(kept.lowering, path, kept) and _inside(kept.findings, path, kept)
+    return kept.movable
 
 
 def _inside(diags, path: str, kept: _Kept) -> bool:

@@ -45,7 +45,10 @@ STOP_S = 2.0
 WARM = 2
 #: A document of this many characters or more is linted in shares at its open (Linters._sharers).
 SPLIT_MIN_CHARS = 40_000
-_MATERIAL_NAME = re.compile(r"^material\b[ \t]*([A-Za-z_][A-Za-z0-9_]*)?", re.M)
+# at a line's start, found by the newline before it (the text's first line
+# given one too): a literal first character the scan looks for at C speed,
+# where ``^`` in MULTILINE mode is tried at every character (0.7 -> 0.15 ms of 5,000 lines)
+_MATERIAL_NAME = re.compile(r"\nmaterial\b[ \t]*([A-Za-z_][A-Za-z0-9_]*)?")
 
 
 def shareable(text: str, path: str) -> bool:
@@ -55,7 +58,7 @@ def shareable(text: str, path: str) -> bool:
     from matc.system.inputs import kind_by_extension
     if kind_by_extension(path) not in (None, "mat"):
         return False
-    names = _MATERIAL_NAME.findall(text)
+    names = _MATERIAL_NAME.findall("\n" + text)
     return "" not in names and len(set(names)) == len(names)
 
 
@@ -169,13 +172,15 @@ class Linters:
         await w.lock.acquire()
         return w
 
-    async def lint(self, text: str, path: str, in_server) -> list:
+    async def lint(self, text: str, path: str, in_server, ahead=None) -> list:
         """matc lint's diagnostics of the text (matc.lsp.lint_worker.lint);
         ``in_server`` (an awaitable function of text and path) lints where no
-        process can be started (a frozen interpreter, a sandbox)."""
+        process can be started (a frozen interpreter, a sandbox); ``ahead``
+        (where given) is handed each share's findings as they come, the
+        others still linting (the server converts them meanwhile)."""
         sharers = self._sharers(text, path)
         if sharers:
-            got = await self._lint_shares(text, path, sharers)
+            got = await self._lint_shares(text, path, sharers, ahead)
             if got is not None:
                 return got
         reply = await self._job({"text": text, "path": path}, path, False)
@@ -199,18 +204,20 @@ class Linters:
         free = [w for w in self.workers if not w.lock.locked()]
         return free[:MAX_SHARES] if len(free) >= 2 else None
 
-    async def _lint_shares(self, text: str, path: str, ws: list) -> Optional[list]:
+    async def _lint_shares(self, text: str, path: str, ws: list, ahead=None) -> Optional[list]:
         """The text's diagnostics, a share linted by each process and merged
         (merged); None where a share cannot be parsed apart (a syntax error):
         then the document is linted whole, by the first of them, from now on."""
         self.split[path] = ws
-        replies = await self._on_shares(ws, {"text": text, "path": path}, path)
-        if replies is None:
-            return None
-        parts = []
-        for k, r in enumerate(replies):
+        parts: list = [None] * len(ws)
+
+        def read(k: int, r: dict):      # as it comes: the slower shares are still linting
             got = self.read.of(f"{path}\0{k}", r["diagnostics"], lambda t: decode(json.loads(t)))
-            parts.append((got[:r["here"]], got[r["here"]:]))
+            parts[k] = (got[:r["here"]], got[r["here"]:])
+            if ahead is not None and not all(parts):
+                ahead(got)
+        if await self._on_shares(ws, {"text": text, "path": path}, path, read) is None:
+            return None
         return merged(parts)
 
     async def format(self, text: str, path: str, lines, in_server):
@@ -227,17 +234,21 @@ class Linters:
             return await in_server(text, path, lines)
         return reply["pieces"]
 
-    async def _on_shares(self, ws: list, message: dict, path: str) -> Optional[list]:
-        """Each process's reply to the job for its share (k of len(ws)); None
-        where one cannot do its share apart (a syntax error, a declaration
+    async def _on_shares(self, ws: list, message: dict, path: str, each=None) -> Optional[list]:
+        """Each process's reply to the job for its share (k of len(ws)), each
+        one handed to ``each(k, reply)`` as it comes (not one that is unshared);
+        None where one cannot do its share apart (a syntax error, a declaration
         starting on the line one ends), and the document is done whole from then on."""
         async def share(k: int, w: _Worker):
             await w.lock.acquire()
             w.sharing = True
             try:
-                return await self._run_on(w, {**message, "share": [k, len(ws)]}, path)
+                reply = await self._run_on(w, {**message, "share": [k, len(ws)]}, path)
             finally:
                 w.sharing = False
+            if each is not None and not reply.get("unshared"):
+                each(k, reply)
+            return reply
         replies = await asyncio.gather(*(share(k, w) for k, w in enumerate(ws)))
         self.last[path] = ws[0]
         if any(r.get("unshared") for r in replies):
