@@ -73,7 +73,12 @@ def run_hooks(project: Path, hooks, *args: str):
     """`pre-commit run ARGS` in ``project``, as a project that uses the hooks runs them."""
     home = hooks[2]
     env = {k: v for k, v in os.environ.items() if not k.startswith(("GIT_", "PRE_COMMIT"))}
-    env.update(PRE_COMMIT_HOME=str(home), PRE_COMMIT_COLOR="never", MATC_DEBUG="")
+    # pip compiles every module it installs (numpy's tests and all: ~3.5 CPU s of the install); the hooks
+    # import a few, so they are compiled when first imported and kept in the scratch environment instead.
+    # The hooks run the matc that pre-commit installed, not the checkout's (PYTHONPATH).
+    env.update(PRE_COMMIT_HOME=str(home), PRE_COMMIT_COLOR="never", MATC_DEBUG="", PIP_NO_COMPILE="1")
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    env.pop("PYTHONPATH", None)
     try:
         r = subprocess.run([sys.executable, "-m", "pre_commit", "run", *args], cwd=project, env=env,
                            capture_output=True, text=True, timeout=1200)
