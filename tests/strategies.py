@@ -16,6 +16,7 @@ tests/ on sys.path).
 """
 from __future__ import annotations
 
+import functools
 import math
 
 from hypothesis import strategies as st
@@ -37,6 +38,14 @@ CONVENTIONAL_NAMES = ("", "color", "displacement", "audio", "vertex", "map_u", "
                       "color_r", "color_g", "color_b", "fifteen_bytes_x", "\u00e9" * 7 + "a")
 
 
+# Why the memos below: a strategy object works out its properties (is it empty,
+# what it may force, ...) and validates itself once, at its first draw.  Made
+# anew for each fragment of each example, that was over a third of the suite's
+# time drawing graphs; made once, the same objects draw the same values from
+# the same choices (hypothesis's own draws are unchanged).
+
+
+@functools.cache
 def extreme_floats() -> st.SearchStrategy[float]:
     """Any double, with NaN (several payloads), +-inf, -0.0, denormals and the
     extremes of the range drawn often."""
@@ -49,6 +58,7 @@ def _cut_utf8(s: str) -> str:
     return s.encode("utf-8")[:NAME_MAX_BYTES].decode("utf-8", errors="ignore")
 
 
+@functools.cache
 def wire_names() -> st.SearchStrategy[str]:
     """Strings a string16 field can carry: at most 15 UTF-8 bytes, no NUL."""
     text = st.text(st.characters(blacklist_categories=("Cs",), blacklist_characters="\0"),
@@ -90,10 +100,25 @@ def fragments(ftype: FragmentType, ref=st.none(), floats=None, names=None):
     floats = extreme_floats() if floats is None else floats
     names = wire_names() if names is None else names
     cls = FRAGMENT_CLASSES[ftype]
-    kwargs = {wf.name: _field_value(wf, floats, names, ref) for wf in wire_fields(cls)}
+    fields = _fields(ftype, floats, names)
+    kwargs = {wf.name: ref if wf.kind == REF else fields[wf.name] for wf in wire_fields(cls)}
+    return st.builds(cls, **kwargs)
+
+
+@functools.lru_cache(maxsize=1024)
+def _fields(ftype: FragmentType, floats, names) -> dict:
+    """The strategies of ``ftype``'s fields other than its links (the caller's
+    to add): one set for each type, floats and names (the key keeps those alive,
+    so that an id is never another's)."""
+    kwargs = {wf.name: _field_value(wf, floats, names, None) for wf in wire_fields(FRAGMENT_CLASSES[ftype])
+              if wf.kind != REF}
     if ftype == FragmentType.OUTPUT:
         kwargs["label"] = st.one_of(st.sampled_from(OUTPUT_LABELS), names)
-    return st.builds(cls, **kwargs)
+    return kwargs
+
+
+#: Every fragment type, in FragmentType's order, as one strategy.
+_TYPES = st.sampled_from(list(FragmentType))
 
 
 @st.composite
@@ -105,7 +130,7 @@ def materials(draw, max_fragments: int = 12, *, floats=None, names=None,
     made = []
     for i in range(n):
         ref = st.none() if i == 0 else st.one_of(st.none(), st.sampled_from(ids[:i]))
-        ftype = FragmentType.OUTPUT if i == n - 1 else draw(st.sampled_from(list(FragmentType)))
+        ftype = FragmentType.OUTPUT if i == n - 1 else draw(_TYPES)
         made.append(draw(fragments(ftype, ref, floats, names)))
     order = list(range(n))
     if draw(st.booleans()):
