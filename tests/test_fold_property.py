@@ -15,6 +15,7 @@ Set MATC_FOLD_EXAMPLES for a longer run (e.g. 20000).
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import os
@@ -133,11 +134,13 @@ def _matrix_list():
     return [tuple(ident), tuple(junk), tuple(neg_zero), (0.0,) * 16] + near + zero_but
 
 
+@functools.cache
 def _matrices():
     return st.one_of(st.sampled_from(_matrix_list()),
                      st.tuples(*[st.sampled_from((0.0, -0.0, 1.0, -1.0, 0.5, 2.0, NAN, INF))] * 16))
 
 
+@functools.cache
 @st.composite
 def _ramp_points(draw):
     # no ramp starts at +-inf (E208; the reference sender would drop the point)
@@ -146,6 +149,22 @@ def _ramp_points(draw):
     if pos[0] == INF:
         pos = [2.0, INF]
     return tuple(RampPoint(p, *draw(triples)) for p in pos)
+
+
+# What valid_materials draws from, made once: a strategy made anew each time it is
+# drawn from works out its properties and validates itself again (over a fifth of
+# the drawing); the same objects draw the same values from the same choices.
+_FIRST_KINDS = ["color", "geometry", "view", "light", "texture", "animation", "reflection", "transparency", "volume"]
+_KINDS_FIRST = st.sampled_from(_FIRST_KINDS)
+_KINDS_LINKED = st.sampled_from(_FIRST_KINDS + ["blender"] * 4 + ["clamp"] * 2
+                                + ["matrix", "ramp", "noise", "alternative", "copy"]
+                                + ["near-identity"] * 3 + ["clamp-chain"] * 2)
+_LIGHT_TYPES = st.sampled_from(list(LightType))
+_BLEND_TYPES = st.sampled_from(list(BlendType))
+_CLAMP_LIMIT = st.one_of(triples, st.sampled_from(_CLAMP_LIMITS))
+_RAMP_TYPES = st.sampled_from(list(RampType))
+_RAMP_CHANNELS = st.sampled_from(list(RampChannel))
+_NOISE_TYPES = st.sampled_from(list(NoiseType))
 
 
 @st.composite
@@ -164,12 +183,7 @@ def valid_materials(draw, max_fragments: int = 24) -> Material:
         return None if draw(st.booleans()) else link()
 
     for i in range(n):
-        choices = ["color", "geometry", "view", "light", "texture", "animation", "reflection",
-                   "transparency", "volume"]
-        if made:
-            choices += ["blender"] * 4 + ["clamp"] * 2 + ["matrix", "ramp", "noise", "alternative", "copy"]
-            choices += ["near-identity"] * 3 + ["clamp-chain"] * 2
-        kind = draw(st.sampled_from(choices))
+        kind = draw(_KINDS_LINKED if made else _KINDS_FIRST)
         if kind == "color":
             f = Color(*draw(triples))
         elif kind == "geometry":
@@ -177,7 +191,7 @@ def valid_materials(draw, max_fragments: int = 24) -> Material:
         elif kind == "view":
             f = View()
         elif kind == "light":
-            f = Light(draw(st.sampled_from(list(LightType))), draw(st.sampled_from((0.0, 0.5, 1.0))))
+            f = Light(draw(_LIGHT_TYPES), draw(st.sampled_from((0.0, 0.5, 1.0))))
         elif kind == "texture":
             f = Texture(bitmap=draw(st.integers(0, 3)), layer_r="color_r", mapping=link()) if made \
                 else Animation(label="t")
@@ -190,19 +204,19 @@ def valid_materials(draw, max_fragments: int = 24) -> Material:
         elif kind == "volume":
             f = Volume(0.0, *draw(triples))
         elif kind == "blender":
-            t = draw(st.sampled_from(list(BlendType)))
+            t = draw(_BLEND_TYPES)
             control = link() if t == BlendType.FADE else maybe()
             f = Blender(t, link(), link(), control)
         elif kind == "clamp":
-            limit = draw(st.one_of(triples, st.sampled_from(_CLAMP_LIMITS)))
+            limit = draw(_CLAMP_LIMIT)
             f = Clamp(draw(st.booleans()), *limit, data=link())
         elif kind == "matrix":
             f = Matrix(draw(_matrices()), link())
         elif kind == "ramp":
-            f = Ramp(draw(st.sampled_from(list(RampType))), draw(st.sampled_from(list(RampChannel))),
+            f = Ramp(draw(_RAMP_TYPES), draw(_RAMP_CHANNELS),
                      link(), draw(_ramp_points()))
         elif kind == "noise":
-            f = Noise(draw(st.sampled_from(list(NoiseType))), link())
+            f = Noise(draw(_NOISE_TYPES), link())
         elif kind == "alternative":
             a, b = draw(st.sampled_from(((True, True), (True, False), (False, True))))
             f = Alternative(link() if a else None, link() if b else None)
