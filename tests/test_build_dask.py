@@ -82,9 +82,27 @@ class Cluster:
 
 @pytest.fixture
 def cluster(tmp_path):
+    """A cluster of the test's own, for a test that kills its workers."""
     c = Cluster(tmp_path)
     yield c
     c.close()
+
+
+@pytest.fixture(scope="module")
+def shared_cluster(tmp_path_factory):
+    """One cluster for the tests that leave it as they found it (no worker
+    killed, each build's files its own): a scheduler and two workers cost
+    some 2.5 CPU s to start, a fifth of this file's time each."""
+    c = Cluster(tmp_path_factory.mktemp("shared"))
+    yield c
+    c.close()
+
+
+@pytest.fixture
+def healthy_cluster(shared_cluster):
+    """The shared cluster, with both of its workers still there."""
+    assert all(w.poll() is None for w in shared_cluster.workers)
+    return shared_cluster
 
 
 def _files(lib: Path) -> dict:
@@ -92,17 +110,57 @@ def _files(lib: Path) -> dict:
 
 
 @pytest.mark.slow
-def test_a_distributed_build_is_byte_identical_to_a_local_one(tmp_path, cluster):
+def test_a_distributed_build_is_byte_identical_to_a_local_one(tmp_path, healthy_cluster):
     names = [f"m{i}" for i in range(4)]
     local = _library(tmp_path / "local", names)
     remote = _library(tmp_path / "remote", names)
     shutil.copy(ROOT / "matc" / "data" / "stdlib_materials" / "common.mat", local / "materials" / "common.mat")
     shutil.copy(ROOT / "matc" / "data" / "stdlib_materials" / "common.mat", remote / "materials" / "common.mat")
     assert build(str(local / "matc.toml"), jobs=1).exit_status() == 0
-    res = build(str(remote / "matc.toml"), scheduler=cluster.address)
+    res = build(str(remote / "matc.toml"), scheduler=healthy_cluster.address)
     assert res.exit_status() == 0, [m.report for m in res.made]
     assert len(res.made) == 8
     assert _files(remote) == _files(local)          # the images and the record
+
+
+@pytest.mark.slow
+def test_a_band_that_raises_on_a_worker_fails_its_target_only(tmp_path, healthy_cluster):
+    lib = _library(tmp_path, ["fine", "explode", "also_fine"])
+    shutil.copy(ROOT / "matc" / "data" / "stdlib_materials" / "common.mat", lib / "materials" / "common.mat")
+    res = build(str(lib / "matc.toml"), scheduler=healthy_cluster.address)
+    assert res.exit_status() == 1
+    assert sorted(m.out for m in res.failed) == ["out/explode_color_160x96.exr", "out/explode_color_160x96.png"]
+    assert all("cannot bake 'explode'" in m.report for m in res.failed)
+    assert sorted(p.name for p in (lib / "out").glob("*_*.*")) == sorted(
+        f"{n}_color_160x96.{e}" for n in ("fine", "also_fine") for e in ("exr", "png"))
+    rec = json.loads((lib / "out" / ".matc-build.json").read_text())
+    assert not any("explode" in k for k in rec["outputs"])
+
+
+@pytest.mark.slow
+def test_maps_sets_and_packages_build_on_the_cluster_as_locally(tmp_path, healthy_cluster):
+    """Single set maps, a texture set, glTF and MaterialX packages: a worker
+    bakes each whole and the client writes its files, byte for byte a local
+    build (the record too); a second build makes nothing."""
+    from test_build import SETS, _set_library
+    # and one that fails (flat has no displacement to make a normal map of): alone, as locally
+    manifest = SETS + '[[build.target]]\nsources = ["materials/flat.mat"]\nmaps = ["normal"]\nsizes = ["8"]\n'
+    local = _set_library(tmp_path / "local", manifest)
+    remote = _set_library(tmp_path / "remote", manifest)
+    assert build(str(local / "matc.toml"), jobs=1).exit_status() == 1
+    res = build(str(remote / "matc.toml"), scheduler=healthy_cluster.address)
+    assert res.exit_status() == 1 and len(res.made) == 15
+    assert [m.out for m in res.failed] == ["out/flat/flat_normal_8x8.exr"]
+    assert "displacement" in res.failed[0].report, res.failed[0].report
+
+    def files(lib):
+        return {str(p.relative_to(lib)): p.read_bytes() for p in sorted(lib.rglob("*"))
+                if p.is_file() and "materials" not in p.parts}
+    assert files(remote) == files(local) and "pkg/bumpy.gltf" in files(remote)
+    again = build(str(remote / "matc.toml"), scheduler=healthy_cluster.address)
+    assert [m.out for m in again.made] == ["out/flat/flat_normal_8x8.exr"] and len(again.fresh) == 14
+    # nothing of the workers' scratch folders is left beside the outputs
+    assert not [p for p in remote.rglob("*") if "matc-tmp" in p.name or "matc-build-" in p.name]
 
 
 @pytest.mark.slow
@@ -125,20 +183,6 @@ def test_killing_a_worker_mid_build_loses_nothing(tmp_path, cluster):
     assert _files(lib) == _files(ref)
     rec = json.loads((lib / "out" / ".matc-build.json").read_text())
     assert len(rec["outputs"]) == 16
-
-
-@pytest.mark.slow
-def test_a_band_that_raises_on_a_worker_fails_its_target_only(tmp_path, cluster):
-    lib = _library(tmp_path, ["fine", "explode", "also_fine"])
-    shutil.copy(ROOT / "matc" / "data" / "stdlib_materials" / "common.mat", lib / "materials" / "common.mat")
-    res = build(str(lib / "matc.toml"), scheduler=cluster.address)
-    assert res.exit_status() == 1
-    assert sorted(m.out for m in res.failed) == ["out/explode_color_160x96.exr", "out/explode_color_160x96.png"]
-    assert all("cannot bake 'explode'" in m.report for m in res.failed)
-    assert sorted(p.name for p in (lib / "out").glob("*_*.*")) == sorted(
-        f"{n}_color_160x96.{e}" for n in ("fine", "also_fine") for e in ("exr", "png"))
-    rec = json.loads((lib / "out" / ".matc-build.json").read_text())
-    assert not any("explode" in k for k in rec["outputs"])
 
 
 @pytest.mark.slow
@@ -214,29 +258,3 @@ def test_every_worker_killed_mid_build_gives_up_with_the_record_saved(tmp_path, 
     assert done and set(rec["outputs"]) == done
     # Dask's own log lines come through on_note, never raw on standard error
     assert " - distributed." not in capfd.readouterr().err
-
-
-@pytest.mark.slow
-def test_maps_sets_and_packages_build_on_the_cluster_as_locally(tmp_path, cluster):
-    """Single set maps, a texture set, glTF and MaterialX packages: a worker
-    bakes each whole and the client writes its files, byte for byte a local
-    build (the record too); a second build makes nothing."""
-    from test_build import SETS, _set_library
-    # and one that fails (flat has no displacement to make a normal map of): alone, as locally
-    manifest = SETS + '[[build.target]]\nsources = ["materials/flat.mat"]\nmaps = ["normal"]\nsizes = ["8"]\n'
-    local = _set_library(tmp_path / "local", manifest)
-    remote = _set_library(tmp_path / "remote", manifest)
-    assert build(str(local / "matc.toml"), jobs=1).exit_status() == 1
-    res = build(str(remote / "matc.toml"), scheduler=cluster.address)
-    assert res.exit_status() == 1 and len(res.made) == 15
-    assert [m.out for m in res.failed] == ["out/flat/flat_normal_8x8.exr"]
-    assert "displacement" in res.failed[0].report, res.failed[0].report
-
-    def files(lib):
-        return {str(p.relative_to(lib)): p.read_bytes() for p in sorted(lib.rglob("*"))
-                if p.is_file() and "materials" not in p.parts}
-    assert files(remote) == files(local) and "pkg/bumpy.gltf" in files(remote)
-    again = build(str(remote / "matc.toml"), scheduler=cluster.address)
-    assert [m.out for m in again.made] == ["out/flat/flat_normal_8x8.exr"] and len(again.fresh) == 14
-    # nothing of the workers' scratch folders is left beside the outputs
-    assert not [p for p in remote.rglob("*") if "matc-tmp" in p.name or "matc-build-" in p.name]
