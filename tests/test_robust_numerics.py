@@ -120,6 +120,18 @@ EXTREMES = (NAN, INF, -INF, 0.0, -0.0, 5e-324, -5e-324, 1e-45, 1.4e-45, 1e-300, 
             1e30, 3.4028235e38, 3.4028236e38, 16777216.0, 16777217.0, 16777215.0, 1.0, -1.0, 0.5, 3.0)
 
 
+# What constant_subgraph_materials draws from, made once: a strategy made anew at
+# each draw works out its properties and validates itself again; the same objects
+# draw the same values from the same choices.
+_TRIPLES = st.tuples(*[st.sampled_from(EXTREMES)] * 3)
+_KINDS = st.sampled_from(["blend"] * 4 + ["clamp", "matrix", "ramp"])
+_BLEND_TYPES = st.sampled_from(list(BlendType))
+_MATRIX_ENTRIES = st.sampled_from((0.0, 1.0, -1.0, 0.5, 1e30, 3.0, NAN, INF))
+_RAMP_POSITIONS = st.lists(st.sampled_from((-1e15, -1.0, 0.0, 0.5, 1.0, 1e30, 1e300, INF)), min_size=1, max_size=4)
+_RAMP_TYPES = st.sampled_from(list(RampType))
+_RAMP_CHANNELS = st.sampled_from(list(RampChannel))
+
+
 @st.composite
 def constant_subgraph_materials(draw):
     """A random constant subgraph (colours of extreme values through every
@@ -129,33 +141,31 @@ def constant_subgraph_materials(draw):
     consts = []
     for _ in range(draw(st.integers(1, 4))):
         fid = len(frags) + 1
-        frags[fid] = Color(*draw(st.tuples(*[st.sampled_from(EXTREMES)] * 3)))
+        frags[fid] = Color(*draw(_TRIPLES))
         consts.append(fid)
     for _ in range(draw(st.integers(1, 7))):
         fid = len(frags) + 1
         pick = lambda: draw(st.sampled_from(consts))   # noqa: E731
-        kind = draw(st.sampled_from(["blend"] * 4 + ["clamp", "matrix", "ramp"]))
+        kind = draw(_KINDS)
         if kind == "blend":
-            t = draw(st.sampled_from(list(BlendType)))
+            t = draw(_BLEND_TYPES)
             frags[fid] = Blender(t, pick(), pick(), pick() if t == BlendType.FADE else None)
         elif kind == "clamp":
-            frags[fid] = Clamp(draw(st.booleans()), *draw(st.tuples(*[st.sampled_from(EXTREMES)] * 3)),
+            frags[fid] = Clamp(draw(st.booleans()), *draw(_TRIPLES),
                                data=pick())
         elif kind == "matrix":
-            frags[fid] = Matrix(tuple(draw(st.sampled_from((0.0, 1.0, -1.0, 0.5, 1e30, 3.0, NAN, INF)))
-                                      for _ in range(16)), pick())
+            frags[fid] = Matrix(tuple(draw(_MATRIX_ENTRIES) for _ in range(16)), pick())
         else:
-            pos = sorted(set(draw(st.lists(st.sampled_from((-1e15, -1.0, 0.0, 0.5, 1.0, 1e30, 1e300, INF)),
-                                           min_size=1, max_size=4))))
+            pos = sorted(set(draw(_RAMP_POSITIONS)))
             if not pos[0] > pos[0] - 1:         # no ramp starts where the sender drops it (E208)
                 pos = [0.5] + [p for p in pos if p > 0.5]
-            pts = tuple(RampPoint(p, *draw(st.tuples(*[st.sampled_from(EXTREMES)] * 3))) for p in pos)
-            frags[fid] = Ramp(draw(st.sampled_from(list(RampType))), draw(st.sampled_from(list(RampChannel))),
+            pts = tuple(RampPoint(p, *draw(_TRIPLES)) for p in pos)
+            frags[fid] = Ramp(draw(_RAMP_TYPES), draw(_RAMP_CHANNELS),
                               pick(), pts)
         consts.append(fid)
     top = consts[-1]
     fid = len(frags) + 1
-    t = draw(st.sampled_from(list(BlendType)))
+    t = draw(_BLEND_TYPES)
     a, b = (1, top) if draw(st.booleans()) else (top, 1)
     frags[fid] = Blender(t, a, b, draw(st.sampled_from(consts)) if t == BlendType.FADE else None)
     frags[fid + 1] = Output("color", fid)
