@@ -428,7 +428,9 @@ def test_a_material_name_cannot_inject_source_through_the_header(tmp_path):
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                   HealthCheck.too_slow])
-@given(name=st.text(XML_CHARS, min_size=1, max_size=12).filter(lambda s: len(s.strip().encode()) <= 14))
+# the names are read with white space around them stripped (W602), so a layer written "a" + name keeps the
+# name's leading white space: that layer, not the stripped name, is the one the wire's 15 bytes bound
+@given(name=st.text(XML_CHARS, min_size=1, max_size=12).filter(lambda s: len(("a" + s).strip().encode()) <= 15))
 @pytest.mark.slow
 def test_import_of_any_vml_name_compiles_back_or_says_w620(tmp_path, name):
     import_and_compile(tmp_path, "vml", _named_vml(name))
