@@ -87,9 +87,10 @@ def assert_msl_parses(text: str, function: dict | None):
     Brackets balance outside comments, no SPIRV-Cross entry-point scaffolding
     is left in the pasted form, and the function has its documented signature."""
     code = re.sub(r"//[^\n]*|/\*.*?\*/", "", text, flags=re.S)
+    brackets = re.sub(r"[^{}()\[\]]+", "", code)     # what else there is moves no depth (and was most of the time)
     for o, c in ("{}", "()", "[]"):
         depth = 0
-        for ch in code:
+        for ch in brackets:
             depth += (ch == o) - (ch == c)
             assert depth >= 0, f"unbalanced {o}{c}"
         assert depth == 0, f"unbalanced {o}{c}"

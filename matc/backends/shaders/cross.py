@@ -62,18 +62,21 @@ def name_tables(text: str) -> str:
     for a constant array; SPIRV-Cross calls it by its id), told by content."""
     from matc.backends.glsl.library import int_tables
     by_values = {values: name for name, values in int_tables().items()}
+    renames: dict = {}          # id -> name, each name given once and only where the text has none
     for ident, body in _TABLE.findall(text):
         name = by_values.get(tuple(int(v) for v in body.replace(" ", "").split(",") if v))
-        if name is not None and not re.search(rf"\b{name}\b", text):
-            text = re.sub(rf"\b{ident}\b", name, text)
-    return text
+        if name is not None and name not in renames.values() \
+                and (name not in text or not re.search(rf"\b{name}\b", text)):
+            renames.setdefault(ident, name)
+    # one pass over the text for every id (a pass an id cost ~5 ms of a 90 KB translation)
+    return re.sub(r"\b_\d+\b", lambda m: renames.get(m[0], m[0]), text) if renames else text
 
 
 def _rename_scene_hlsl(text: str) -> str:
     # cbuffer MatcScene { int _1119_matc_light_count : packoffset(c0); ... }: HLSL's
     # cbuffer members are globals, so the GLSL names are free
-    for prefixed, plain in set(re.findall(r"\b(_\d+_(matc_\w+))\b", text)):
-        text = re.sub(rf"\b{prefixed}\b", plain, text)
+    # (one pass for them all, not one a member: each pass read the whole translation)
+    text = re.sub(r"\b_\d+_(matc_\w+)\b", r"\1", text)
     # matc_exact's zero (glsl.vulkan.exact_zero): its buffer under its block's name, not an id
     for ident in set(re.findall(r"\bByteAddressBuffer (_\d+)\b", text)):
         text = re.sub(rf"\b{ident}\b", EXACT_BLOCK, text)
