@@ -66,23 +66,46 @@ def assert_glslang_all_ok(sources: list, stage: str):
         raise AssertionError(msg)
 
 
-def assert_glslang_stages_ok(by_stage: dict):
-    """assert_glslang_all_ok for each stage's sources (``{stage: sources}``),
-    all in one glslangValidator run: it reads each file's stage from its
-    suffix, as -S would set it, and a run's start (its built-in tables) costs
-    about what a material's shaders do."""
-    if GLSLANG is None:
-        pytest.skip("glslangValidator is not installed (Debian: glslang-tools)")
-    if not any(by_stage.values()):
-        return
+def _glslang_files(by_stage: dict) -> subprocess.CompletedProcess:
+    """One glslangValidator run (OpenGL semantics) over each stage's sources,
+    each file's stage read from its suffix, as -S would set it."""
     with tempfile.TemporaryDirectory() as d:
         paths = []
         for stage, sources in by_stage.items():
             for i, src in enumerate(sources):
-                p = Path(d) / f"shader{i}.{stage}"
-                p.write_text(src)
-                paths.append(str(p))
-        r = subprocess.run([GLSLANG, *paths], capture_output=True, text=True)
+                (Path(d) / f"shader{i}.{stage}").write_text(src)
+                paths.append(f"shader{i}.{stage}")
+        return subprocess.run([GLSLANG, *paths], cwd=d, capture_output=True, text=True)
+
+
+def accepted_in_one_run(shaders) -> frozenset:
+    """The (stage, source) pairs of ``shaders`` (many tests' shaders), all
+    through one glslangValidator run, as assert_glslang_stages_ok runs each
+    test's (OpenGL semantics compile each file on its own; a run's start, the
+    built-in tables of each #version, costs more than most materials'
+    shaders): all of them where that run is clean, none where it is not (each
+    test then runs its own, to name the culprit)."""
+    if GLSLANG is None:
+        return frozenset()
+    shaders = sorted(set(shaders))
+    by_stage: dict = {}
+    for stage, src in shaders:
+        by_stage.setdefault(stage, []).append(src)
+    r = _glslang_files(by_stage)
+    return frozenset(shaders) if r.returncode == 0 and "WARNING" not in r.stdout + r.stderr else frozenset()
+
+
+def assert_glslang_stages_ok(by_stage: dict, accepted: frozenset = frozenset()):
+    """assert_glslang_all_ok for each stage's sources (``{stage: sources}``),
+    all in one glslangValidator run: it reads each file's stage from its
+    suffix, as -S would set it, and a run's start (its built-in tables) costs
+    about what a material's shaders do.  Those in ``accepted`` (from
+    accepted_in_one_run) glslang has already passed so."""
+    if GLSLANG is None:
+        pytest.skip("glslangValidator is not installed (Debian: glslang-tools)")
+    if all((stage, src) in accepted for stage, sources in by_stage.items() for src in sources):
+        return
+    r = _glslang_files(by_stage)
     msg = r.stdout + r.stderr
     if r.returncode != 0 or "WARNING" in msg:
         for stage, sources in by_stage.items():     # find the culprit, with its listing

@@ -21,7 +21,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 import cli_support
-from glsl_support import STAGE, assert_glslang_stages_ok, function_harness, functions_harness, require_gl
+from glsl_support import (GLSLANG, STAGE, accepted_in_one_run, assert_glslang_stages_ok, function_harness, functions_harness,
+                          require_gl)
 from matc.backends.glsl import FORMS, VERSIONS, emit_glsl
 from matc.compiler import compile_paths
 from matc.ir.context import BakeContext, Environment, LightSource
@@ -64,8 +65,8 @@ def _layer_context(program: Program) -> BakeContext:
     return BakeContext(layers={**{n: "position" for n in names}, **DEFAULT_LAYERS})
 
 
-def _validate(program: Program, version: str):
-    """Every function in the harness, and each output side's complete shaders."""
+def _shaders(program: Program, version: str) -> dict:
+    """{stage: sources}: every function in the harness, and each output side's complete shaders."""
     ctx = _layer_context(program)
     res = emit_glsl(program, version=version, form="functions")
     names = [f["name"] for f in res.interface["functions"]]
@@ -80,21 +81,53 @@ def _validate(program: Program, version: str):
                 by_stage["frag"].append(function_harness(res.source, version, res.interface["function"]))
             else:
                 by_stage[STAGE[form]].append(res.source)
-    assert_glslang_stages_ok(by_stage)
+    return by_stage
+
+
+def _every_case(programs: dict) -> tuple[dict, frozenset]:
+    """({(name, version): its shaders}, those glslang accepted) of every
+    program at every version: one glslangValidator run for them all, not one
+    a case (each run's start, the built-in tables, cost about 0.1 CPU s: 84
+    runs, 8 CPU s).  A case whose shaders cannot be made is left to its test."""
+    cases: dict = {}
+    if GLSLANG is None:
+        return cases, frozenset()
+    for name, program in programs.items():
+        for version in VERSIONS:
+            try:
+                cases[(name, version)] = _shaders(program(), version)
+            except Exception:       # noqa: BLE001 - the test makes them again and fails with the reason
+                continue
+    return cases, accepted_in_one_run((stage, src) for by_stage in cases.values()
+                                      for stage, sources in by_stage.items() for src in sources)
+
+
+@pytest.fixture(scope="module")
+def stdlib_shaders():
+    return _every_case({p.stem: functools.partial(_stdlib, p) for p in STDLIB})
+
+
+@pytest.fixture(scope="module")
+def golden_shaders():
+    return _every_case({name: functools.partial(_golden_programs().__getitem__, name) for name in _golden_programs()})
 
 
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
 @pytest.mark.slow
-def test_stdlib_passes_glslang(path, version):
-    _validate(_stdlib(path), version)
+def test_stdlib_passes_glslang(path, version, stdlib_shaders):
+    cases, accepted = stdlib_shaders
+    by_stage = cases.get((path.stem, version)) or _shaders(_stdlib(path), version)
+    assert_glslang_stages_ok(by_stage, accepted)
 
 
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("name", sorted(_golden_programs()))
 @pytest.mark.slow
-def test_golden_programs_pass_glslang(name, version):
-    _validate(_golden_programs()[name], version)
+def test_golden_programs_pass_glslang(name, version, golden_shaders):
+    cases, accepted = golden_shaders
+    by_stage = cases.get((name, version)) or _shaders(_golden_programs()[name], version)
+    assert_glslang_stages_ok(by_stage, accepted)
 
 
 # --------------------------------------------------------------------------- images for bitmaps

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from glsl_support import assert_glslang_ok
+from glsl_support import accepted_in_one_run, assert_glslang_ok
 from matc.backends.glsl import emit_glsl
 from matc.backends.glsl.library import ORDER, VULKAN_ORDER, VULKAN_OWN, helpers, vulkan_helpers
 from matc.backends.glsl.record import Recorder
@@ -41,15 +41,34 @@ def test_library_files_are_package_data():
     assert '"backends/glsl/lib/*.glsl"' in text
 
 
-@pytest.mark.parametrize("name", [n for n in ORDER if n != "noise_tables"])
-def test_library_file_compiles_alone(name):
+def _alone(name: str, uniforms: str) -> str:
     """One file, after only the helpers it says it needs, in a fragment shader."""
     need = Needs()
     need.helper(name)
     code = "".join(helpers()[n].code for n in ORDER if n in need.helpers)
-    src = ("#version 450 core\n#define MATC_PRECISE precise\n" + _uniform_declarations() + "\n" + code
-           + "out vec4 harness_color;\nvoid main()\n{\n    harness_color = vec4(0.0);\n}\n")
-    assert_glslang_ok(src, "frag")
+    return ("#version 450 core\n#define MATC_PRECISE precise\n" + uniforms + "\n" + code
+            + "out vec4 harness_color;\nvoid main()\n{\n    harness_color = vec4(0.0);\n}\n")
+
+
+LIBRARY_FILES = [n for n in ORDER if n != "noise_tables"]
+
+
+@pytest.fixture(scope="module")
+def every_file_alone():
+    """({file: its shader}, those glslang accepted): every file's shader in
+    one glslangValidator run (each compiled on its own; a run's start, the
+    GLSL 4.50 built-ins, costs ~0.1 CPU s, more than most files)."""
+    uniforms = _uniform_declarations()
+    made = {name: _alone(name, uniforms) for name in LIBRARY_FILES}
+    return made, accepted_in_one_run(("frag", src) for src in made.values())
+
+
+@pytest.mark.parametrize("name", LIBRARY_FILES)
+def test_library_file_compiles_alone(name, every_file_alone):
+    """One file, after only the helpers it says it needs, in a fragment shader."""
+    made, accepted = every_file_alone
+    if ("frag", made[name]) not in accepted:
+        assert_glslang_ok(made[name], "frag")
 
 
 def test_every_vulkan_file_is_a_helper_emitted_after_what_it_needs():
