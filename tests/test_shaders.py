@@ -22,7 +22,7 @@ from glsl_support import functions_harness
 from shader_support import (SPIRV_MAGIC, assert_hlsl_compiles, assert_msl_parses,
                             assert_vulkan_glsl_ok, assert_vulkan_glsl_stages_ok, hlsl_entry, need)
 from matc.backends.glsl import emit_glsl
-from matc.backends.shaders import emit_shader, resolve_form
+from matc.backends.shaders import emit_shader, emit_shaders, resolve_form
 from matc.backends.shaders.spirv import harness
 from matc.compiler import compile_paths
 from matc.diagnostics import MatcError
@@ -139,19 +139,24 @@ def _check_every_target(program, label="color", side="front", context=None, stag
     the fragment and compute stages' where ``stages_back`` (their material
     functions are the function form's; what differs is the entry point
     around them, which one material with a scene and the random graphs
-    compile back: glslang's HLSL front end takes ~0.5 CPU s a shader)."""
+    compile back: glslang's HLSL front end takes ~0.5 CPU s a shader).
+    All made by one emit_shaders (the fragment and compute shaders' GLSL
+    compiled together), each as emit_shader makes it."""
     kw = dict(output=label, side=side, context=context)
+    asked = [dict(target=t, stage=stage, **kw) for stage in ("fragment", "compute") for t in ("spirv", "hlsl", "msl")]
+    asked += [dict(target="hlsl", hlsl_model=model, **kw) for model in ("5.0", "6.0")] + [dict(target="msl", **kw)]
+    made = iter(emit_shaders(program, asked))
     for stage in ("fragment", "compute"):
-        res = emit_shader(program, "spirv", stage=stage, **kw)      # spirv-val has accepted it (tools.run)
+        res = next(made)        # spirv-val has accepted it (tools.run)
         assert res.output[:4] == SPIRV_MAGIC
-        hlsl = emit_shader(program, "hlsl", stage=stage, **kw).output.decode()
+        hlsl = next(made).output.decode()
         assert "void main(" in hlsl or "void frag_main(" in hlsl or "void comp_main(" in hlsl, hlsl[-2000:]
         if stages_back:
             assert_hlsl_compiles(hlsl, {"fragment": "frag", "compute": "comp"}[stage])
-        assert_msl_parses(emit_shader(program, "msl", stage=stage, **kw).output.decode(), None)
+        assert_msl_parses(next(made).output.decode(), None)
     compiled = set()
-    for model in ("5.0", "6.0"):
-        res = emit_shader(program, "hlsl", hlsl_model=model, **kw)
+    for _model in ("5.0", "6.0"):
+        res = next(made)
         fn = res.interface["function"]
         text = res.output.decode()
         assert f"void {fn['name']}_float(" in text and "register(" not in text
@@ -159,7 +164,7 @@ def _check_every_target(program, label="color", side="front", context=None, stag
         if code not in compiled:     # the two models' code is often the same but for the header: compile it once
             compiled.add(code)
             assert_hlsl_compiles(text + hlsl_entry(fn), "frag", "matc_check_main")
-    res = emit_shader(program, "msl", **kw)
+    res = next(made)
     assert_msl_parses(res.output.decode(), res.interface["function"])
 
 
@@ -594,6 +599,16 @@ def test_translations_keep_the_noise_tables_names(tmp_path):
         assert not re.search(r"^(static const int|constant spvUnsafeArray<int, \d+>) _\d+", r.stdout, re.M)
 
 
+def _logged_tools(bindir: Path, log: Path) -> str:
+    """``bindir`` holding a shell script for each tool that logs its name to ``log`` and runs it; a PATH with it first."""
+    import shutil
+    bindir.mkdir()
+    for t in ("glslangValidator", "spirv-val", "spirv-cross"):
+        (bindir / t).write_text(f'#!/bin/sh\necho {t} >> "{log}"\nexec "{shutil.which(t)}" "$@"\n')
+        (bindir / t).chmod(0o755)
+    return f"{bindir}{os.pathsep}{os.environ.get('PATH', '')}"
+
+
 def test_hlsl_and_msl_of_one_material_compile_and_validate_its_spirv_once(tmp_path, monkeypatch):
     """A tool's answer is a function of its arguments and inputs
     (matc.backends.shaders.tools): emitting SPIR-V, HLSL and MSL of one
@@ -601,15 +616,53 @@ def test_hlsl_and_msl_of_one_material_compile_and_validate_its_spirv_once(tmp_pa
     need("glslangValidator", "spirv-val", "spirv-cross")
     if sys.platform == "win32":
         pytest.skip("a shell script stands in for each tool")
-    import shutil
-    bindir, log = tmp_path / "bin", tmp_path / "runs.log"
-    bindir.mkdir()
-    for t in ("glslangValidator", "spirv-val", "spirv-cross"):
-        (bindir / t).write_text(f'#!/bin/sh\necho {t} >> "{log}"\nexec "{shutil.which(t)}" "$@"\n')
-        (bindir / t).chmod(0o755)
-    monkeypatch.setenv("PATH", f"{bindir}{os.pathsep}{os.environ.get('PATH', '')}")
+    log = tmp_path / "runs.log"
+    monkeypatch.setenv("PATH", _logged_tools(tmp_path / "bin", log))
     program = _program(ROOT / "matc" / "data" / "stdlib_materials" / "checker.mat")
     outputs = [emit_shader(program, target, stage="fragment").output for target in ("spirv", "hlsl", "msl", "hlsl")]
     runs = log.read_text().split()
     assert (runs.count("glslangValidator"), runs.count("spirv-val"), runs.count("spirv-cross")) == (1, 1, 2), runs
     assert outputs[1] == outputs[3] and outputs[0][:4] == SPIRV_MAGIC
+
+
+def test_emit_shaders_compiles_a_fragment_and_a_compute_shader_in_one_glslang_run(tmp_path, monkeypatch):
+    """emit_shaders: the fragment and compute stages' GLSL through one
+    glslang run, each module validated on its own, and every shader the
+    bytes emit_shader makes of it alone (tools found through another
+    directory: nothing remembered from the first)."""
+    need("glslangValidator", "spirv-val", "spirv-cross")
+    if sys.platform == "win32":
+        pytest.skip("a shell script stands in for each tool")
+    program = _program(ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat")
+    asked = [dict(target="spirv", stage="fragment"), dict(target="spirv", stage="compute"),
+             dict(target="hlsl", stage="compute", hlsl_model="6.0"), dict(target="msl"), dict(target="glsl")]
+    runs = {}
+    for name in ("together", "alone"):
+        log = tmp_path / f"{name}.log"
+        monkeypatch.setenv("PATH", _logged_tools(tmp_path / name, log))
+        if name == "together":
+            got = [s.output for s in emit_shaders(program, asked)]
+        else:
+            want = [emit_shader(program, r["target"], **{k: v for k, v in r.items() if k != "target"}).output
+                    for r in asked]
+        runs[name] = log.read_text().split()
+    assert got == want and got[0][:4] == got[1][:4] == SPIRV_MAGIC
+    # marble's HLSL and MSL compile its noise tables as constants: 4 shaders, two of each stage, in 2 runs
+    assert runs["alone"].count("glslangValidator") == 4 and runs["together"].count("glslangValidator") == 2
+    assert runs["together"].count("spirv-val") == runs["alone"].count("spirv-val") == 4
+
+
+def test_shaders_compiled_together_that_glslang_refuses_name_the_shader():
+    """A run over several stages that fails leaves each to a run of its own:
+    the refused one's error is the one a run of its own gives."""
+    from matc.backends.shaders.spirv import compile_spirv, compile_spirv_many
+    need("glslangValidator", "spirv-val")
+    good = "#version 450\nlayout(local_size_x = 1) in;\nvoid main()\n{\n}\n"
+    bad = "#version 450\nlayout(location = 0) out vec4 c;\nvoid main()\n{\n    c = vec3(1.0);\n}\n"
+    with pytest.raises(MatcError) as alone:
+        compile_spirv(bad, "fragment", "spirv")
+    with pytest.raises(MatcError) as together:
+        compile_spirv_many([(good, "compute", "spirv"), (bad, "fragment", "spirv")])
+    assert together.value.diagnostics[0].message == alone.value.diagnostics[0].message
+    assert "glslangValidator refused the shader" in alone.value.diagnostics[0].message
+    assert compile_spirv_many([(good, "compute", "spirv")])[(good, "compute")][:4] == SPIRV_MAGIC

@@ -54,10 +54,42 @@ def resolve_form(target: str, stage: Optional[str], glsl_form: str = "functions"
     return form
 
 
+class _Glsl(NamedTuple):
+    """A shader's Vulkan GLSL, made and waiting for the tools."""
+    target: str
+    form: str
+    hlsl_model: str
+    res: object             # emit_glsl's result: its source, its interface
+    source: str             # what glslang compiles (complete: the function form inside its harness)
+
+
 def emit_shader(program, target: str, *, stage: Optional[str] = None, glsl_form: str = "functions",
                 hlsl_model: str = "5.0", **glsl) -> Shader:
     """``program`` as ``target`` (TARGETS); ``glsl``: emit_glsl's keywords
     (version, material, output, side, context, source_name)."""
+    made = _glsl(program, target, stage, glsl_form, hlsl_model, glsl)
+    if isinstance(made, Shader):
+        return made
+    return _finish(made, spirv.compile_spirv(made.source, made.form, target))
+
+
+def emit_shaders(program, requests: list) -> list:
+    """emit_shader's Shader for each of ``requests`` (each a dict of its
+    keywords, ``target`` among them), in order: a Unity build's HLSL and an
+    Apple build's MSL of one material, say, or each stage's.  Their GLSL is
+    compiled together where their stages differ (spirv.compile_spirv_many:
+    one glslang run for a fragment and a compute shader) and once where it
+    is the same (HLSL and MSL translate one module)."""
+    made = [_glsl(program, r["target"], r.get("stage"), r.get("glsl_form", "functions"), r.get("hlsl_model", "5.0"),
+                  {k: v for k, v in r.items() if k not in ("target", "stage", "glsl_form", "hlsl_model")})
+            for r in requests]
+    glsl = [m for m in made if not isinstance(m, Shader)]
+    modules = spirv.compile_spirv_many([(m.source, m.form, m.target) for m in glsl])
+    return [m if isinstance(m, Shader) else _finish(m, modules[(m.source, m.form)]) for m in made]
+
+
+def _glsl(program, target: str, stage, glsl_form: str, hlsl_model: str, glsl: dict):
+    """The finished Shader of a target the tools have no part in; else its _Glsl."""
     from matc.backends.glsl import emit_glsl
     form = resolve_form(target, stage, glsl_form)
     if hlsl_model not in cross.HLSL_MODELS:
@@ -81,13 +113,18 @@ def emit_shader(program, target: str, *, stage: Optional[str] = None, glsl_form:
         source = source.replace(noise_tables(private=True), noise_tables())
     if form == "function":
         source = spirv.harness(source, res.interface["function"])
-    spv = spirv.compile_spirv(source, form, target)
-    if target == "spirv":
-        return Shader(spv, res.interface)
-    text = cross.translate(spv, target, target, hlsl_model)
-    if form == "function":
-        text = cross.paste_form(text, target, res.interface["function"])
-    return Shader((_banner(target, form, hlsl_model, res.source) + text).encode("utf-8"), res.interface)
+    return _Glsl(target, form, hlsl_model, res, source)
+
+
+def _finish(made: _Glsl, spv: bytes) -> Shader:
+    """The shader of ``made`` from its validated SPIR-V module ``spv``."""
+    if made.target == "spirv":
+        return Shader(spv, made.res.interface)
+    text = cross.translate(spv, made.target, made.target, made.hlsl_model)
+    if made.form == "function":
+        text = cross.paste_form(text, made.target, made.res.interface["function"])
+    banner = _banner(made.target, made.form, made.hlsl_model, made.res.source)
+    return Shader((banner + text).encode("utf-8"), made.res.interface)
 
 
 def _banner(target: str, form: str, hlsl_model: str, glsl_source: str) -> str:

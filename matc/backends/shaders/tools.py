@@ -50,25 +50,53 @@ def check_tools(target: str) -> None:
         find(name, target)
 
 
+def _key(exe: str, args: list, inputs: dict, output: str) -> tuple:
+    return exe, tuple(args), tuple(sorted(inputs.items())), output
+
+
 def run(name: str, target: str, args: list, inputs: dict, output: str = "") -> bytes:
     """Run tool ``name`` with ``args`` in a fresh directory holding ``inputs``
     (file name -> bytes); the bytes of ``output`` there ("" : its standard
     output).  A tool that fails is an error quoting its first lines."""
     exe = find(name, target)
-    key = (exe, tuple(args), tuple(sorted(inputs.items())), output)
-    with _RUNS_LOCK:
-        if key in _RUNS:
-            _RUNS.move_to_end(key)
-            return _RUNS[key]
-    got = _run(exe, name, target, args, inputs, output)
-    with _RUNS_LOCK:
-        _RUNS[key] = got
-        while len(_RUNS) > _REMEMBERED:
-            _RUNS.popitem(last=False)
+    got = recall(name, target, args, inputs, output)
+    if got is None:
+        stdout, files = _run(exe, name, target, args, inputs, (output,) if output else ())
+        got = files[0] if output else stdout
+        remember(name, target, args, inputs, output, got)
     return got
 
 
-def _run(exe: str, name: str, target: str, args: list, inputs: dict, output: str) -> bytes:
+def recall(name: str, target: str, args: list, inputs: dict, output: str = ""):
+    """What ``run`` would answer from what it remembers (None: it would run the tool)."""
+    key = _key(find(name, target), args, inputs, output)
+    with _RUNS_LOCK:
+        got = _RUNS.get(key)
+        if got is not None:
+            _RUNS.move_to_end(key)
+    return got
+
+
+def remember(name: str, target: str, args: list, inputs: dict, output: str, got: bytes) -> None:
+    """``got`` is ``run``'s answer to these (a run of its own, or a part of
+    one run that answered several: run_outputs)."""
+    key = _key(find(name, target), args, inputs, output)
+    with _RUNS_LOCK:
+        _RUNS[key] = got
+        _RUNS.move_to_end(key)
+        while len(_RUNS) > _REMEMBERED:
+            _RUNS.popitem(last=False)
+
+
+def run_outputs(name: str, target: str, args: list, inputs: dict, outputs: tuple) -> list:
+    """``run`` of a tool that writes several files: the bytes of each of
+    ``outputs`` (nothing remembered: the caller remembers each part as the
+    answer of a run of its own)."""
+    return _run(find(name, target), name, target, args, inputs, outputs)[1]
+
+
+def _run(exe: str, name: str, target: str, args: list, inputs: dict, outputs: tuple) -> tuple:
+    """(standard output, each of ``outputs``' bytes) of one run."""
     with tempfile.TemporaryDirectory(prefix="matc-shader-") as d:
         for fname, data in inputs.items():
             (Path(d) / fname).write_bytes(data)
@@ -84,6 +112,4 @@ def _run(exe: str, name: str, target: str, args: list, inputs: dict, output: str
             head = "; ".join(line.strip() for line in said if line.strip())[:600]
             raise _error(f"{name} refused the shader matc made for --target {target} "
                          f"(please report it): {head}")
-        if output:
-            return (Path(d) / output).read_bytes()
-        return r.stdout
+        return r.stdout, [(Path(d) / output).read_bytes() for output in outputs]
