@@ -84,15 +84,29 @@ def _shaders(program: Program, version: str) -> dict:
     return by_stage
 
 
-def _every_case(programs: dict) -> tuple[dict, frozenset]:
-    """({(name, version): its shaders}, those glslang accepted) of every
-    program at every version: one glslangValidator run for them all, not one
-    a case (each run's start, the built-in tables, cost about 0.1 CPU s: 84
-    runs, 8 CPU s).  A case whose shaders cannot be made is left to its test."""
+#: the programs whose shaders go through glslang together (a run's start, the
+#: built-in tables of each #version, costs about 0.1 CPU s, more than most
+#: programs' shaders); a test makes its group's, so that an xdist worker that
+#: runs a few of these tests makes a group's shaders, not every program's
+GROUP = 8
+
+
+def _programs(family: str) -> dict:
+    """{name: a function making the program} of the stdlib or the golden programs, in the tests' order."""
+    if family == "stdlib":
+        return {p.stem: functools.partial(_stdlib, p) for p in STDLIB}
+    return {name: functools.partial(_golden_programs().__getitem__, name) for name in sorted(_golden_programs())}
+
+
+@functools.lru_cache(maxsize=None)
+def _group(family: str, k: int) -> tuple[dict, frozenset]:
+    """({(name, version): its shaders}, those glslang accepted) of the k-th
+    GROUP programs of ``family`` at every version, all in one
+    glslangValidator run.  A case whose shaders cannot be made is left to its test."""
     cases: dict = {}
     if GLSLANG is None:
         return cases, frozenset()
-    for name, program in programs.items():
+    for name, program in list(_programs(family).items())[k * GROUP:(k + 1) * GROUP]:
         for version in VERSIONS:
             try:
                 cases[(name, version)] = _shaders(program(), version)
@@ -102,32 +116,27 @@ def _every_case(programs: dict) -> tuple[dict, frozenset]:
                                       for stage, sources in by_stage.items() for src in sources)
 
 
-@pytest.fixture(scope="module")
-def stdlib_shaders():
-    return _every_case({p.stem: functools.partial(_stdlib, p) for p in STDLIB})
-
-
-@pytest.fixture(scope="module")
-def golden_shaders():
-    return _every_case({name: functools.partial(_golden_programs().__getitem__, name) for name in _golden_programs()})
+def _pass_glslang(family: str, name: str, version: str):
+    """The program's shaders through glslang: passed where its group's run
+    was clean, else (or where they could not be made there) in a run of
+    their own, which names the culprit."""
+    cases, accepted = _group(family, list(_programs(family)).index(name) // GROUP)
+    by_stage = cases.get((name, version)) or _shaders(_programs(family)[name](), version)
+    assert_glslang_stages_ok(by_stage, accepted)
 
 
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
 @pytest.mark.slow
-def test_stdlib_passes_glslang(path, version, stdlib_shaders):
-    cases, accepted = stdlib_shaders
-    by_stage = cases.get((path.stem, version)) or _shaders(_stdlib(path), version)
-    assert_glslang_stages_ok(by_stage, accepted)
+def test_stdlib_passes_glslang(path, version):
+    _pass_glslang("stdlib", path.stem, version)
 
 
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("name", sorted(_golden_programs()))
 @pytest.mark.slow
-def test_golden_programs_pass_glslang(name, version, golden_shaders):
-    cases, accepted = golden_shaders
-    by_stage = cases.get((name, version)) or _shaders(_golden_programs()[name], version)
-    assert_glslang_stages_ok(by_stage, accepted)
+def test_golden_programs_pass_glslang(name, version):
+    _pass_glslang("golden", name, version)
 
 
 # --------------------------------------------------------------------------- images for bitmaps
