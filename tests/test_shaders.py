@@ -633,7 +633,7 @@ def test_emit_shaders_compiles_a_fragment_and_a_compute_shader_in_one_glslang_ru
     need("glslangValidator", "spirv-val", "spirv-cross")
     if sys.platform == "win32":
         pytest.skip("a shell script stands in for each tool")
-    program = _program(ROOT / "matc" / "data" / "stdlib_materials" / "marble.mat")
+    program = _program(ROOT / "matc" / "data" / "stdlib_materials" / "rim.mat")
     asked = [dict(target="spirv", stage="fragment"), dict(target="spirv", stage="compute"),
              dict(target="hlsl", stage="compute", hlsl_model="6.0"), dict(target="msl"), dict(target="glsl")]
     runs = {}
@@ -647,9 +647,10 @@ def test_emit_shaders_compiles_a_fragment_and_a_compute_shader_in_one_glslang_ru
                     for r in asked]
         runs[name] = log.read_text().split()
     assert got == want and got[0][:4] == got[1][:4] == SPIRV_MAGIC
-    # marble's HLSL and MSL compile its noise tables as constants: 4 shaders, two of each stage, in 2 runs
-    assert runs["alone"].count("glslangValidator") == 4 and runs["together"].count("glslangValidator") == 2
-    assert runs["together"].count("spirv-val") == runs["alone"].count("spirv-val") == 4
+    # rim has no noise tables: the HLSL's compute shader is the SPIR-V's (remembered), the MSL's function
+    # form a fragment shader (its harness): 3 shaders, 2 runs
+    assert runs["alone"].count("glslangValidator") == 3 and runs["together"].count("glslangValidator") == 2
+    assert runs["together"].count("spirv-val") == runs["alone"].count("spirv-val") == 3
 
 
 def test_shaders_compiled_together_that_glslang_refuses_name_the_shader():
