@@ -59,17 +59,27 @@ def run(name: str, target: str, args: list, inputs: dict, output: str = "") -> b
     (file name -> bytes); the bytes of ``output`` there ("" : its standard
     output).  A tool that fails is an error quoting its first lines."""
     exe = find(name, target)
-    got = recall(name, target, args, inputs, output)
+    key = _key(exe, args, inputs, output)
+    got = _recalled(key)
     if got is None:
         stdout, files = _run(exe, name, target, args, inputs, (output,) if output else ())
         got = files[0] if output else stdout
-        remember(name, target, args, inputs, output, got)
+        _keep(key, got)
     return got
 
 
 def recall(name: str, target: str, args: list, inputs: dict, output: str = ""):
     """What ``run`` would answer from what it remembers (None: it would run the tool)."""
-    key = _key(find(name, target), args, inputs, output)
+    return _recalled(_key(find(name, target), args, inputs, output))
+
+
+def remember(name: str, target: str, args: list, inputs: dict, output: str, got: bytes) -> None:
+    """``got`` is ``run``'s answer to these (a run of its own, or a part of
+    one run that answered several: run_outputs)."""
+    _keep(_key(find(name, target), args, inputs, output), got)
+
+
+def _recalled(key: tuple):
     with _RUNS_LOCK:
         got = _RUNS.get(key)
         if got is not None:
@@ -77,10 +87,7 @@ def recall(name: str, target: str, args: list, inputs: dict, output: str = ""):
     return got
 
 
-def remember(name: str, target: str, args: list, inputs: dict, output: str, got: bytes) -> None:
-    """``got`` is ``run``'s answer to these (a run of its own, or a part of
-    one run that answered several: run_outputs)."""
-    key = _key(find(name, target), args, inputs, output)
+def _keep(key: tuple, got: bytes) -> None:
     with _RUNS_LOCK:
         _RUNS[key] = got
         _RUNS.move_to_end(key)
