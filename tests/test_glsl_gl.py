@@ -21,7 +21,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 import cli_support
-from glsl_support import STAGE, assert_glslang_stages_ok, function_harness, functions_harness, require_gl
+from glsl_support import (GLSLANG, STAGE, accepted_in_one_run, assert_glslang_stages_ok, function_harness, functions_harness,
+                          require_gl)
 from matc.backends.glsl import FORMS, VERSIONS, emit_glsl
 from matc.compiler import compile_paths
 from matc.ir.context import BakeContext, Environment, LightSource
@@ -64,8 +65,8 @@ def _layer_context(program: Program) -> BakeContext:
     return BakeContext(layers={**{n: "position" for n in names}, **DEFAULT_LAYERS})
 
 
-def _validate(program: Program, version: str):
-    """Every function in the harness, and each output side's complete shaders."""
+def _shaders(program: Program, version: str) -> dict:
+    """{stage: sources}: every function in the harness, and each output side's complete shaders."""
     ctx = _layer_context(program)
     res = emit_glsl(program, version=version, form="functions")
     names = [f["name"] for f in res.interface["functions"]]
@@ -80,21 +81,62 @@ def _validate(program: Program, version: str):
                 by_stage["frag"].append(function_harness(res.source, version, res.interface["function"]))
             else:
                 by_stage[STAGE[form]].append(res.source)
-    assert_glslang_stages_ok(by_stage)
+    return by_stage
+
+
+#: the programs whose shaders go through glslang together (a run's start, the
+#: built-in tables of each #version, costs about 0.1 CPU s, more than most
+#: programs' shaders); a test makes its group's, so that an xdist worker that
+#: runs a few of these tests makes a group's shaders, not every program's
+GROUP = 8
+
+
+def _programs(family: str) -> dict:
+    """{name: a function making the program} of the stdlib or the golden programs, in the tests' order."""
+    if family == "stdlib":
+        return {p.stem: functools.partial(_stdlib, p) for p in STDLIB}
+    return {name: functools.partial(_golden_programs().__getitem__, name) for name in sorted(_golden_programs())}
+
+
+@functools.lru_cache(maxsize=None)
+def _group(family: str, k: int) -> tuple[dict, frozenset]:
+    """({(name, version): its shaders}, those glslang accepted) of the k-th
+    GROUP programs of ``family`` at every version, all in one
+    glslangValidator run.  A case whose shaders cannot be made is left to its test."""
+    cases: dict = {}
+    if GLSLANG is None:
+        return cases, frozenset()
+    for name, program in list(_programs(family).items())[k * GROUP:(k + 1) * GROUP]:
+        for version in VERSIONS:
+            try:
+                cases[(name, version)] = _shaders(program(), version)
+            except Exception:       # noqa: BLE001 - the test makes them again and fails with the reason
+                continue
+    return cases, accepted_in_one_run((stage, src) for by_stage in cases.values()
+                                      for stage, sources in by_stage.items() for src in sources)
+
+
+def _pass_glslang(family: str, name: str, version: str):
+    """The program's shaders through glslang: passed where its group's run
+    was clean, else (or where they could not be made there) in a run of
+    their own, which names the culprit."""
+    cases, accepted = _group(family, list(_programs(family)).index(name) // GROUP)
+    by_stage = cases.get((name, version)) or _shaders(_programs(family)[name](), version)
+    assert_glslang_stages_ok(by_stage, accepted)
 
 
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("path", STDLIB, ids=[p.stem for p in STDLIB])
 @pytest.mark.slow
 def test_stdlib_passes_glslang(path, version):
-    _validate(_stdlib(path), version)
+    _pass_glslang("stdlib", path.stem, version)
 
 
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("name", sorted(_golden_programs()))
 @pytest.mark.slow
 def test_golden_programs_pass_glslang(name, version):
-    _validate(_golden_programs()[name], version)
+    _pass_glslang("golden", name, version)
 
 
 # --------------------------------------------------------------------------- images for bitmaps
