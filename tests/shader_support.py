@@ -72,11 +72,14 @@ def hlsl_entry(function: dict) -> str:
 
 def assert_hlsl_compiles(text: str, stage: str, entry: str = "main"):
     """glslang's HLSL front end (glslangValidator -D -V) compiles ``text`` to
-    SPIR-V, which spirv-val accepts."""
+    SPIR-V, which spirv-val accepts.  Without glslang's optimiser (-Od): its
+    HLSL legalisation was 85 % of a run's CPU and checks glslang, not the
+    HLSL (parsed and typed in full either way); the points form's module,
+    which naga reads, is legalised (hlsl_points_spirv)."""
     need("glslangValidator", "spirv-val")
     with tempfile.TemporaryDirectory() as d:
         (Path(d) / "s.hlsl").write_text(text)
-        r = subprocess.run(["glslangValidator", "-D", "-V", "-S", stage, "-e", entry, "-o", "s.spv", "s.hlsl"],
+        r = subprocess.run(["glslangValidator", "-D", "-V", "-Od", "-S", stage, "-e", entry, "-o", "s.spv", "s.hlsl"],
                            cwd=d, capture_output=True, text=True)
         assert r.returncode == 0, (r.stdout + r.stderr)[-3000:]
         assert_spirv_valid((Path(d) / "s.spv").read_bytes())
