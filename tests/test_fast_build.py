@@ -101,8 +101,54 @@ def test_the_nesting_limit_is_lark_s_at_its_edge(make, monkeypatch):
     for n in (39, 40, 41):
         fast, took, lark = both(make(n), 1, monkeypatch)
         assert fast == lark
-        assert took == (n <= 40)            # the fast loop refuses exactly what Lark reports
+        assert took == (n <= 40)            # the fast loop takes exactly what Lark finds no E109 in
         assert (n > 40) == any(code == "E109" for code, _, _ in fast[2])
+
+
+#: Past a nesting limit of 12 (patched in): in brackets of every kind, minus
+#: signs, a ramp block and its points, after comments, strings and a clean
+#: declaration; a syntax error before the deep token or after it; a CRLF file.
+TOO_DEEP = ["material m {\n  a = " + "(" * 13 + "1" + ")" * 13 + "\n}\n",
+            "# c\nfn f(x) = x\nmaterial m {\n  a = " + "-" * 13 + "1\n}\n",
+            'material m {\n  a = min(' + "[" * 12 + "1" + "]" * 12 + ")\n}\n",
+            "material m {\n  a = ramp(x) { 0: " + "(" * 12 + "1" + ")" * 12 + " }\n}\n",
+            "material m {\n  a = " + "ramp(" * 12 + "x" + ") { 0: 1 }" * 12 + "\n}\n",
+            'material m {\n  s = "((((((((((((((("\n  a = ' + "- (" * 12 + "1" + ")" * 12 + "\n}\n",
+            "material m {\n  a = = 1\n  b = " + "(" * 13 + "1" + ")" * 13 + "\n}\n",
+            "material m {\n  b = " + "(" * 13 + "1" + ")" * 13 + "\n  a = = 1\n}\n",
+            "material m {\r\n  b = " + "((" * 7 + "1" + "))" * 7 + "\r\n}\r\n"]
+
+
+def test_too_deep_is_lark_s_e109_without_lark(monkeypatch):
+    """The fast parse reports E109 itself where the tokens before the deep
+    one parse cleanly, as Lark would report it (the same diagnostic, no
+    tree), from any first line and whether or not it keeps the tokens; a
+    syntax error before it is still Lark's to report."""
+    import matc.frontend.fast_build as fb
+    monkeypatch.setattr(fb, "MAX_NESTING", 12)
+    monkeypatch.setattr(P, "MAX_NESTING", 12)
+    lark_runs = []
+    real_items = P._items
+
+    def items(*a):
+        lark_runs.append(1)
+        return real_items(*a)
+    monkeypatch.setattr(P, "_items", items)
+    fast = []
+    for t in TOO_DEEP:
+        for first in (1, 7):
+            kept: list = []
+            got = P.parse(t, "/x/a.mat", first, kept)
+            assert parsed(*got) == parsed(*P.parse(t, "/x/a.mat", first)) and kept == []
+            assert "E109" in [d.code for d in got[1]], t
+            fast.append((t, first, parsed(*got)))
+    assert len(lark_runs) == 2 * 2          # only the text with an error before the deep token: two lines, kept or not
+
+    def refuse(*a):
+        raise Unclean()
+    monkeypatch.setattr(P, "parse_clean", refuse)
+    for t, first, got in fast:
+        assert parsed(*P.parse(t, "/x/a.mat", first)) == got, t
 
 
 def test_the_formatter_s_tokens_are_lark_s():

@@ -17,8 +17,9 @@ The lexer callbacks matc.frontend.parser gives Lark are mirrored too: the
 comments are kept, and the nesting watch (_Nesting.watch: E109's depth, a
 ramp point's PAREN_AFTER_SPACE) runs on exactly the tokens Lark runs it on.
 A text this loop does not parse the way Lark would (a character no
-terminal takes, a token the table has no action for, E109) raises Unclean,
-and the caller parses it with Lark and its error recovery, from the start.
+terminal takes, a token the table has no action for) raises Unclean, and
+the caller parses it with Lark and its error recovery, from the start; one
+that nests too deep (E109) raises TooDeep, which says where, as Lark would.
 tests/test_incremental.py checks that both give the same tree, comments
 and diagnostics.
 """
@@ -55,6 +56,18 @@ class _Inline(list):
     __slots__ = ()
 
 
+class TooDeep(Unclean):
+    """E109: the token at ``at`` (line, column, end line, end column) nests
+    past MAX_NESTING.  Every token before it was read as Lark reads it, with
+    no syntax error, so Lark's parse would stop at the same token with E109
+    alone (matc.frontend.parser._TooDeep): the caller reports it without
+    parsing the text again."""
+
+    def __init__(self, at: tuple = ()):
+        super().__init__(at)
+        self.at = at
+
+
 class _Ramp(tuple):
     """What ramp_block gives call: (the points, the closing brace)."""
 
@@ -82,13 +95,22 @@ def parse_clean(p, text: str, file: str, first_line: int = 1, kept: list | None 
     try:
         tokens = _tokens(c, p.nesting, text, file, first_line, comments)
         if kept is not None:
-            kept += tokens
-            tokens = kept
+            try:
+                kept += tokens
+                tokens = kept
+            except TooDeep as e:    # lexed before any token was parsed: those before it must parse first
+                tokens = _then_raise(kept, e)
         return _run(c, tokens, file), comments
     except Unclean:
         raise
     except Exception as e:          # a builder's: Lark's parse raises it again, where it belongs
         raise Unclean() from e
+
+
+def _then_raise(tokens: list, error: Exception):
+    """``tokens``, then ``error`` raised where the next would come."""
+    yield from tokens
+    raise error
 
 
 class _Compiled:
@@ -330,7 +352,11 @@ def _tokens(c: _Compiled, nesting, text: str, file: str, first_line: int, commen
                 type_ = keywords.get(value, type_)
                 kind = _WATCHED if type_ in watched_names else _PLAIN
             if kind is _WATCHED:
-                type_ = watch(type_, pos, end)
+                try:
+                    type_ = watch(type_, pos, end)
+                except TooDeep as e:        # the watch knows offsets, the lexer where they are
+                    e.at = (line0, col0, line, end - line_start + 1)
+                    raise
             yield type_, value, line0, col0, line, end - line_start + 1
         pos = end
     yield ("$END",)
@@ -503,7 +529,7 @@ class _Watch:
             elif t in _CLOSE and opened:
                 opened.pop()
         if len(opened) + self.minus > MAX_NESTING:
-            raise Unclean()         # E109: Lark's parse reports it
+            raise TooDeep()         # E109 (_tokens says where)
         return final
 
 

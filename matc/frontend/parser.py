@@ -43,7 +43,7 @@ from matc.ir.fragments import Span
 from matc.limits import MAX_NESTING
 from matc.frontend import ast as A
 from matc.frontend.ast import ERROR_NAME
-from matc.frontend.fast_build import parse_clean
+from matc.frontend.fast_build import TooDeep, parse_clean
 from matc.frontend.fast_parse import Unclean, forget
 from matc.srgb import hex_to_linear
 
@@ -706,7 +706,13 @@ def parse(text: str, file: str = "<input>", first_line: int = 1,
     with _in_use() as p:
         try:
             items, comments = parse_clean(p, text, file, first_line, kept)
-        except Unclean:     # a syntax error, or E109: Lark parses it, with the recovery
+        except TooDeep as e:
+            # every token before this one parsed without an error: Lark's
+            # parse would stop here with E109 alone, after parsing it all again
+            if kept is not None:
+                kept.clear()
+            return None, [_too_deep(Span(file, *e.at))]
+        except Unclean:     # a syntax error: Lark parses it, with the recovery
             if kept is not None:
                 kept.clear()
             items = _items(p, text, file, first_line, diags)
@@ -717,6 +723,10 @@ def parse(text: str, file: str = "<input>", first_line: int = 1,
     return A.Module(file, items or [], comments), sorted(diags, key=lambda d: (d.span.line, d.span.col))
 
 
+def _too_deep(span: Span) -> Diagnostic:
+    return diag("E109", f"nested more than {MAX_NESTING} levels deep (brackets and minus signs)", span)
+
+
 def _items(p: _Parser, text: str, file: str, first_line: int, diags: list) -> Optional[list]:
     """The declarations of ``text`` parsed by Lark with ``p`` (its comments left in
     ``p.comments``), the syntax errors in ``diags``; None when nothing could
@@ -725,8 +735,7 @@ def _items(p: _Parser, text: str, file: str, first_line: int, diags: list) -> Op
     try:
         return p.lark.parse(text, on_error=_Recovery(text, file, diags, first_line))
     except _TooDeep as e:
-        diags.append(diag("E109", f"nested more than {MAX_NESTING} levels deep (brackets and minus signs)",
-                          _tok_span(file, e.tok, text, first_line)))
+        diags.append(_too_deep(_tok_span(file, e.tok, text, first_line)))
     except UnexpectedInput as e:
         if not diags:
             tok = getattr(e, "token", None)
