@@ -322,3 +322,33 @@ def test_the_layout_reads_the_parse_s_tokens_as_its_own_lex():
     assert not diags and kept and len(module.comments) == 5
     ours = [t[1:] for t in _with_comments(kept, module.comments)]
     assert ours == [t[1:] for t in lex_layout(text, 1, code=True)]
+
+
+@pytest.mark.parametrize("text", [t for t in _PIECE_CASES if "{} material" not in t and "{} fn" not in t])  # those cut
+def test_a_piece_is_laid_out_with_the_file_s_tokens_on_its_lines(text, monkeypatch):
+    """A piece's layout takes the tokens the file's parse kept on the
+    piece's lines (format_pieces._Lexed), with the piece's comments: the
+    texts and places lex_layout gives the piece's text from its first line;
+    so the pieces are laid out, and checked, without lexing any of them again."""
+    import matc.frontend.parser as P
+    from matc.frontend import format_pieces as FP
+    from matc.frontend.format_comments import _with_comments
+    text = text.replace("\r\n", "\n")
+    kept: list = []
+    module, diags = P.parse(text, "m.mat", kept=kept)
+    pieces = FP.cut(text, module)
+    assert not diags and kept and pieces
+    lexed, comment_lines = FP._Lexed(kept), [c.span.line for c in module.comments]
+    for k, piece in enumerate(pieces):
+        alone, first, last = FP._piece_module(module, comment_lines, module.items[k], piece)
+        ours = [t[1:] for t in _with_comments(lexed.lines_of(first, last), alone.comments)]
+        assert ours == [t[1:] for t in P.lex_layout(piece.text.lstrip("\n"), first, code=True)]
+    want = format_source(text)
+
+    def no_lexing(*a, **k):
+        raise AssertionError("lexed again")
+    parses, real = [], P.parse
+    monkeypatch.setattr(P, "lex_layout", no_lexing)
+    monkeypatch.setattr(P, "parse", lambda *a, **k: parses.append(1) or real(*a, **k))
+    assert FP.format_by_pieces(text) == want
+    assert len(parses) == 1         # the file's: each piece's layout is checked from its tokens (same_code)

@@ -159,10 +159,12 @@ def _shape(e, out: list):
     return out
 
 
-def _format(text: str, path: str, chunks=None, parsed=None, tree: bool = True, line: int = 1):
+def _format(text: str, path: str, chunks=None, parsed=None, tree: bool = True, line: int = 1, lexed=None):
     """(the layout, its parse); ``parsed``: the parse of ``text``, where the
     caller has it, its lines counted from ``line`` (where the text starts
-    in its file; a parse of the layout counts from 1); ``tree``: False where the caller does not need the
+    in its file; a parse of the layout counts from 1), and ``lexed``, where
+    the caller has them, the tokens a clean parse kept of the lines ``text``
+    holds; ``tree``: False where the caller does not need the
     layout's parse (then it may be None)."""
     from matc.frontend.parser import parse, same_code
     from matc.frontend.chunks import parse_chunked
@@ -173,8 +175,9 @@ def _format(text: str, path: str, chunks=None, parsed=None, tree: bool = True, l
     module, diags = parse_of(text, chunks and chunks[0], kept) if parsed is None else (parsed, [])
     if diags or module is None:
         raise MatcError(diags or [diag("E100", f"{path} cannot be parsed")])
+    kept = kept if kept and line == 1 else lexed     # a parse here counted lines from 1
     try:
-        lay = _Layout(text, module, line, kept if kept and line == 1 else None)
+        lay = _Layout(text, module, line, kept or None)
         lay.collect()
         lay.attach()
         result = lay.render()

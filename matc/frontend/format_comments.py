@@ -72,9 +72,10 @@ class CommentPlacement:
     """The tokens of one file, the anchors of its tree and its comments' places."""
 
     def __init__(self, text: str, module: A.Module, line: int = 1, lexed: Optional[list] = None):
-        """``lexed``: the tokens a clean parse of ``text`` from line 1 kept
-        (matc.frontend.parser.parse's ``kept``), where the caller has them:
-        the text's tokens need not be lexed again."""
+        """``lexed``: the tokens a clean parse of ``text`` kept, lines
+        counted from ``line`` (matc.frontend.parser.parse's ``kept``, or
+        those of a file's lines that ``text`` holds), where the caller has
+        them: the text's tokens need not be lexed again."""
         self.text = text
         self.module = module
         # the line the text starts at in its file: a declaration laid out

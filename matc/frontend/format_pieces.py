@@ -114,7 +114,8 @@ def format_pieces(text: str, path: str, chunks=None, cache: Optional[PieceCache]
     from matc.frontend.format import format_source
     from matc.system.deep import run_deep
     text = text.replace("\r\n", "\n")
-    module = run_deep(_parsed, text, path, chunks, share)
+    kept: list = []     # the text's tokens, where a clean parse of it kept them
+    module = run_deep(_parsed, text, path, chunks, share, kept)
     pieces = cut(text, module)
     if pieces is None and share is not None:
         raise Unshared()        # laid out whole, by one process
@@ -126,10 +127,27 @@ def format_pieces(text: str, path: str, chunks=None, cache: Optional[PieceCache]
               and (share is None or owner(text, _item_start(text, p, module.items[k]), share[1]) == share[0])]
     trees = {p.text: (module.items[k], p) for k, p in chosen}
     comment_lines = [c.span.line for c in module.comments]
+    lexed = _Lexed(kept)
     laid = run_deep((cache or PieceCache()).laid_out, path, [p.text for _, p in chosen],
-                    lambda t: _laid_out(t, path, *_piece_module(module, comment_lines, *trees[t])))
+                    lambda t: _laid_out(t, path, *_piece_module(module, comment_lines, *trees[t]), lexed))
     # the file's first piece is the one at its first line (a share's first may be another)
     return [(p, separator(p, k if share is None else int(p.first_line > 1)) + new) for (k, p), new in zip(chosen, laid)]
+
+
+class _Lexed:
+    """The file's tokens that its parse kept, by the lines they start on."""
+
+    def __init__(self, kept: list):
+        self.tokens, self.end = kept[:-1], kept[-1:]        # the end token apart
+        self.lines = [t[2] for t in self.tokens]
+
+    def lines_of(self, first: int, last: int) -> Optional[list]:
+        """The tokens on lines ``first`` to ``last`` (a piece's: a piece is
+        cut between lines, and no token spans two), then the end token; None
+        where none were kept."""
+        if not self.tokens:
+            return None
+        return self.tokens[bisect.bisect_left(self.lines, first):bisect.bisect_right(self.lines, last)] + self.end
 
 
 def _item_start(text: str, piece: Piece, item) -> int:
@@ -137,7 +155,7 @@ def _item_start(text: str, piece: Piece, item) -> int:
     return piece.start + sum(len(x) + 1 for x in piece.text.split("\n")[:item.span.line - piece.first_line])
 
 
-def _piece_module(module: A.Module, comment_lines: list, item, piece: Piece) -> tuple[A.Module, int]:
+def _piece_module(module: A.Module, comment_lines: list, item, piece: Piece) -> tuple[A.Module, int, int]:
     """(the parse of the piece's text without its leading empty lines, the
     line that text starts at in the file), made from the file's (``comment_lines``:
     its comments' lines, in order): its
@@ -148,7 +166,7 @@ def _piece_module(module: A.Module, comment_lines: list, item, piece: Piece) -> 
     starts, so the tree is not copied to line 1 (that cost a quarter of the layout)."""
     first = piece.first_line + len(piece.text) - len(piece.text.lstrip("\n"))
     a, b = bisect.bisect_left(comment_lines, first), bisect.bisect_right(comment_lines, piece.last_line)
-    return A.Module(module.path, [item], module.comments[a:b]), first
+    return A.Module(module.path, [item], module.comments[a:b]), first, piece.last_line
 
 
 def format_by_pieces(text: str, path: str = "<input>", chunks=None, cache: Optional[PieceCache] = None) -> str:
@@ -156,24 +174,29 @@ def format_by_pieces(text: str, path: str = "<input>", chunks=None, cache: Optio
     return "".join(new for _, new in format_pieces(text, path, chunks, cache))
 
 
-def _parsed(text: str, path: str, chunks, share=None) -> A.Module:
+def _parsed(text: str, path: str, chunks, share=None, kept: Optional[list] = None) -> A.Module:
+    """The parse of ``text``; ``kept``: a list left holding its tokens where
+    it parsed them cleanly at once (parser.parse's)."""
     from matc.frontend.chunks import ChunkCache, parse_chunked
     from matc.frontend.parser import parse
     if share is not None:
         module, diags = parse_chunked(text, path, chunks or ChunkCache(), share, around=True)
     else:
-        module, diags = parse(text, path) if chunks is None else parse_chunked(text, path, chunks)
+        module, diags = parse(text, path, kept=kept) if chunks is None else parse_chunked(text, path, chunks)
     if diags or module is None:
         raise MatcError(diags or [diag("E100", f"{path} cannot be parsed")])
     return module
 
 
-def _laid_out(piece: str, path: str, module: A.Module, line: int) -> str:
+def _laid_out(piece: str, path: str, module: A.Module, line: int, last: int, lexed: _Lexed) -> str:
     """One piece's layout, on the deep thread already running (format_source
     would start another); ``module``: the parse of the piece's text without
-    its leading empty lines, which starts at ``line``."""
+    its leading empty lines, which runs from ``line`` to ``last``; ``lexed``:
+    the file's tokens, where its parse kept them (then the layout and its
+    check need not lex the piece again)."""
     from matc.frontend.format import _format
     # Without its leading empty lines (the layout drops them: the separator
     # stands for them) a piece already laid out is its own layout, which
     # _format does not parse again to check.
-    return _format(piece.lstrip("\n"), path, parsed=module, tree=False, line=line)[0]
+    return _format(piece.lstrip("\n"), path, parsed=module, tree=False, line=line,
+                   lexed=lexed.lines_of(line, last))[0]
