@@ -158,3 +158,25 @@ def test_a_deferring_process_collects_between_its_jobs_never_in_one():
 
 class _Cycle:
     me = None
+
+
+def test_deep_runs_pause_the_collector_of_a_tuned_process_only():
+    """matc.system.collector.paused, around every run_deep: no pass while
+    the last of the runs (nested here) lasts, the collector as it was after;
+    left alone where it was off already (a deferring process), and in a
+    program that imports matc as a library."""
+    from matc.system.deep import run_deep
+    assert gc.get_freeze_count() > 0 and gc.isenabled()       # the suite's process is tuned as matc's
+    assert run_deep(lambda: (gc.isenabled(), run_deep(gc.isenabled), gc.isenabled())) == (False, False, False)
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        assert run_deep(gc.isenabled) is False
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
+    probe = ("import gc, sys\n"
+             "from matc.system.deep import run_deep\n"
+             "print(run_deep(gc.isenabled), gc.isenabled(), gc.get_freeze_count(), file=sys.stderr)\n")
+    got = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert got.stderr.split()[-3:] == ["True", "True", "0"], got.stderr

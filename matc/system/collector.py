@@ -17,6 +17,8 @@ leave little garbage waiting.
 from __future__ import annotations
 
 import gc
+import threading
+from contextlib import contextmanager
 
 #: Allocations between passes of the youngest generation (CPython's: 700),
 #: passes of the youngest per pass of the middle one (CPython's: 10), and of
@@ -40,6 +42,40 @@ def freeze_loaded() -> None:
     nor (touching each object's header) copy the pages they share."""
     if gc.get_freeze_count():
         gc.freeze()
+
+
+_PAUSE_LOCK = threading.Lock()
+_pauses = 0                 # paused() blocks in progress, on any thread
+_was_enabled = False        # whether the collector ran before the first of them
+
+
+@contextmanager
+def paused():
+    """No pass of the collector while the block runs (on any thread), in a
+    process tune() tuned; a program using matc as a library keeps its
+    collector as it is.  For the deep runs (matc.system.deep): a parse, a
+    lowering, a layout build what they keep until they end, and what they
+    drop is freed by reference counting (they make no reference cycles:
+    tests/test_collector.py), so a pass in one walks only what is still to be
+    used: 0.4-0.8 of the 2-3 CPU s of a lint, compile or import of a 20,000-
+    to 80,000-level file (in-process, interleaved).  The collector runs again
+    as it did once the last block ends; what the blocks left is walked once then."""
+    global _pauses, _was_enabled
+    if not gc.get_freeze_count():
+        yield
+        return
+    with _PAUSE_LOCK:
+        if _pauses == 0:
+            _was_enabled = gc.isenabled()
+            gc.disable()
+        _pauses += 1
+    try:
+        yield
+    finally:
+        with _PAUSE_LOCK:
+            _pauses -= 1
+            if _pauses == 0 and _was_enabled:
+                gc.enable()
 
 
 class Deferred:

@@ -15,7 +15,8 @@ RecursionError at the default limit and kills the process with SIGSEGV at
 lint cache count on the RecursionError.
 
 The work runs in a copy of the caller's context, so it belongs to the
-caller's run (matc.system.run_state).
+caller's run (matc.system.run_state), and without the cyclic collector's
+passes where matc tuned it (matc.system.collector.paused).
 """
 from __future__ import annotations
 
@@ -56,10 +57,11 @@ def _raised_limit(limit: int):
 
 
 def run_deep(fn, *args, **kwargs):
+    from matc.system.collector import paused
     context = contextvars.copy_context()
     for size in _STACKS:
         limit = RECURSION_LIMIT * size // STACK_BYTES
-        with _raised_limit(limit):
+        with _raised_limit(limit), paused():
             started = _start(size, context, fn, args, kwargs)
             if started is not None:
                 thread, result, error = started
