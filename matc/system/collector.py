@@ -61,7 +61,7 @@ def paused():
     to 80,000-level file (in-process, interleaved).  The collector runs again
     as it did once the last block ends; what the blocks left is walked once then."""
     global _pauses, _was_enabled
-    if not gc.get_freeze_count():
+    if gc.get_threshold() != (YOUNG, MIDDLE, OLD):      # not tune()'s (gc.get_freeze_count walks all it froze)
         yield
         return
     with _PAUSE_LOCK:
