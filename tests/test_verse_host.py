@@ -107,10 +107,11 @@ def test_the_refusal_is_one_terminate_datagram_encrypted_unless_asked(verse_host
         bye = sock.recv(2000)
     finally:
         sock.close()
-    assert U32.unpack_from(bye)[0] == 3
-    assert (bye[4] == codec.TERMINATE) == in_clear
-    if in_clear:
-        assert bye[5:].rstrip(b"\0").startswith(b"I'm sorry")
+    plain = U32.pack(3) + bytes((codec.TERMINATE,)) + codec.pack_string("I'm sorry but you are not welcome here.", 512)
+    assert len(bye) == len(plain) and bye[:4] == plain[:4]
+    # encrypted: not one byte of the body need differ (a key byte may be 0: its first byte alone was the
+    # terminate code in 1 run of 256), but the whole body, and the text, show only through the key
+    assert (bye == plain) == in_clear and (b"sorry" in bye) == in_clear
 
 
 def test_a_silent_host_or_another_release_never_accepts(verse_host_factory):
