@@ -451,6 +451,7 @@ def test_summed_ramps_are_found_as_the_whole_walk_finds_them():
 
 @given(materials(max_fragments=12, floats=FLOATS, names=NAMES))
 @SETTINGS
+@pytest.mark.slow           # 2.5 s alone
 def test_summed_ramps_of_random_graphs_are_found_as_the_whole_walk_finds_them(material):
     from matc.passes.ranges import ramp_sum_leaves
     for f in material.fragments.values():
