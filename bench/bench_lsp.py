@@ -15,6 +15,7 @@ with several, the .mat figures of each are printed with their ratio to the
 first's, measured in the same run.  Prints numbers, asserts nothing."""
 from __future__ import annotations
 
+import argparse
 import asyncio
 import os
 import statistics
@@ -221,6 +222,9 @@ async def main(roots: list[Path], mat_only: bool):
 
 
 if __name__ == "__main__":
-    args = sys.argv[1:]
-    only = "--mat-only" in args
-    asyncio.run(main([Path(a).resolve() for a in args if a != "--mat-only"] or [ROOT], only))
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--mat-only", action="store_true", help="only the .mat rounds (not the 1 MB, .mat and VML edits)")
+    ap.add_argument("roots", nargs="*", type=Path, metavar="ROOT",
+                    help="matc source trees to run the server from (default: this one)")
+    args = ap.parse_args()
+    asyncio.run(main([r.resolve() for r in args.roots] or [ROOT], args.mat_only))
