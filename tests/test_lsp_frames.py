@@ -360,13 +360,28 @@ def test_a_lint_process_ends_when_the_server_does(last):
     the process ends at once (it used to wait for ever on a line cut short)."""
     import sys
     import time
+    psutil = pytest.importorskip("psutil")      # installed with the dask extra
     proc = cli_support.start(program=(sys.executable, "-m", "matc.lsp.lint_worker"), stdin=subprocess.PIPE,
-                             stdout=subprocess.DEVNULL)
-    job = {"id": 0, "text": undefined_names(100_000), "path": "/nowhere/big.mat"}
-    proc.stdin.write(json.dumps(job).encode() + b"\n" + last)
-    time.sleep(1)               # the long lint has begun
-    proc.stdin.close()
+                             stdout=subprocess.PIPE)
     try:
+        # a first job's reply: the process is up and waits for the next job
+        proc.stdin.write(json.dumps({"id": 1, "text": "material m { output color(front: 1) }\n",
+                                     "path": "/nowhere/small.mat"}).encode() + b"\n")
+        proc.stdin.flush()
+        assert json.loads(proc.stdout.readline())["id"] == 1
+        threading.Thread(target=proc.stdout.read, daemon=True).start()     # whatever it writes next is read
+        cpu = psutil.Process(proc.pid).cpu_times
+        before = cpu().user + cpu().system
+        job = {"id": 0, "text": undefined_names(100_000), "path": "/nowhere/big.mat"}
+        proc.stdin.write(json.dumps(job).encode() + b"\n" + last)
+        proc.stdin.flush()
+        # the long lint has begun: its process has spent 0.2 CPU s on it (reading the job is ~10 ms; the whole lint
+        # takes seconds)
+        deadline = time.monotonic() + WAIT_S
+        while cpu().user + cpu().system - before < 0.2:
+            assert time.monotonic() < deadline, "the long lint did not start"
+            time.sleep(0.01)
+        proc.stdin.close()
         assert proc.wait(timeout=30) == 0
     finally:
         proc.kill()
