@@ -100,3 +100,23 @@ def test_a_findings_json_written_directly_is_the_converters_form_of_it(tmp_path)
     assert any(d.notes for d in written) and len(written) < len(diags)   # notes here, and one in lib.mat
     assert [lsp_json(d, st, conv) for d in diags] == \
         [json.dumps(conv.unstructure(to_lsp(d, st), T.Diagnostic)) for d in diags]
+
+
+def test_a_lints_fresh_state_keeps_the_findings_last_published_until_its_own_come():
+    """The state a lint publishes in is made at the lint's start (on the
+    worker thread, meanwhile): hovers and code actions in that time, a save's
+    re-lint of the same version say, still see the findings last published."""
+    from lsprotocol import types as T
+    from matc.lsp.server import MatcServer
+    ls = MatcServer()
+    # pygls's initialize makes the workspace before it yields to matc's own handler
+    next(ls.protocol.lsp_initialize(T.InitializeParams(capabilities=T.ClientCapabilities())), None)
+    uri = "file://" + PATH
+    ls.workspace.put_text_document(T.TextDocumentItem(uri, "matc", 3, TEXT))
+    old = ls.state(uri)
+    old.diagnostics, old.diagnostics_of = ["a finding"], 3
+    st = ls._fresh_state(uri)
+    assert st is not old and st.text == TEXT and ls.state(uri) is st      # made anew: an import may have changed
+    assert (st.diagnostics, st.diagnostics_of) == (["a finding"], 3)
+    ls.workspace.remove_text_document(uri)
+    assert ls._fresh_state(uri) is None

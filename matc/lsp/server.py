@@ -202,11 +202,17 @@ class MatcServer(LanguageServer):
             log_failure(self, "diagnostics")
 
     def _fresh_state(self, uri: str) -> Optional[State]:
-        """A new state of the open document (None once it is closed)."""
+        """A new state of the open document (None once it is closed), made
+        anew (an import beside it may have changed) but with the findings
+        last published: hovers and code actions made while this lint runs
+        still see them."""
         if uri not in self.open_uris():
             return None
-        self.states.pop(uri, None)
-        return self.state(uri)
+        old = self.states.pop(uri, None)
+        st = self.state(uri)
+        if st is not None and old is not None:
+            st.diagnostics, st.diagnostics_of = old.diagnostics, old.diagnostics_of
+        return st
 
     def _ahead(self, fresh, version, diags: list):
         """The JSON forms of a share's findings made while the other shares
