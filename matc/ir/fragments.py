@@ -160,11 +160,13 @@ def _meta():
 # Fragment classes are frozen dataclasses whose __eq__, __hash__ and __repr__
 # are written once here instead of generated per class: generating them costs
 # ~1 ms a class at import, and every `matc lint` pays for it.
-_dataclass = dataclass(frozen=True, eq=False, repr=False, match_args=False)
+_dataclass = dataclass(frozen=True, eq=False, repr=False, match_args=False, init=False)
 
 
 def _fragment(cls):
-    """The frozen dataclass, with _fast_init's __init__."""
+    """The frozen dataclass, with _fast_init's __init__ (the dataclass's own
+    is not generated: only to be replaced, it was a tenth of this module's
+    import)."""
     cls = _dataclass(cls)
     cls.__init__ = _fast_init(cls)
     return cls
@@ -174,14 +176,15 @@ def _fast_init(cls):
     """An __init__ that fills the fragment's __dict__ as the frozen
     dataclass's does (its parameters, its fields in their order), without
     an object.__setattr__ a field: 1.4-1.6 -> ~0.6 us a fragment, thousands
-    of them a material (ramp_point and replaced skip it too).  The
-    dataclass's own where a field is not that plain (a default factory, a
-    field outside __init__, a __post_init__)."""
+    of them a material (ramp_point and replaced skip it too).  A field that
+    is not that plain (a default factory, a field outside __init__, a
+    __post_init__) is refused: a fragment class has none."""
     import dataclasses
     fields = dataclasses.fields(cls)
     if hasattr(cls, "__post_init__") or any(not f.init or f.default_factory is not dataclasses.MISSING
                                              for f in fields):
-        return cls.__init__
+        raise TypeError(f"{cls.__name__}: a fragment's fields are plain (no default factory, none outside "
+                        "__init__, no __post_init__)")
     scope: dict = {}
 
     def param(f) -> str:
