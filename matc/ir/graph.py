@@ -274,12 +274,14 @@ def same_graph(a: Material, b: Material) -> bool:
     tgt = [_targets(f, node_a if k < na else node_b) for k, f in enumerate(frag)]
     succ = {n: [t for t in ts if t is not None and t != _DANGLING] for n, ts in enumerate(tgt)}
     comps = strongly_connected(succ)
-    color = _colors(comps, succ, frag, tgt)
-    count: dict = {}
-    for n, c in enumerate(color):
-        k = (n < na, c)
-        count[k] = count.get(k, 0) + 1
-    if any(count.get((False, c), 0) != v for (in_a, c), v in count.items() if in_a):
+    intern: dict = {}
+    down = _down_colors(comps, succ, frag, tgt, intern)
+    # Both passes' colours are kept by every isomorphism: graphs that differ in
+    # what their fragments compute are told apart by the first (no readers, no up pass).
+    if not _same_counts(list(down.items()), na):
+        return False
+    color = _up_colors(comps, tgt, down, intern)
+    if not _same_counts(enumerate(color), na):
         return False
     mapping = _paired(comps, color, tgt, na)
     if mapping is not None and _is_isomorphism(mapping, color, tgt):
@@ -306,6 +308,8 @@ def _same_in_order(fa: dict, fb: dict) -> bool:
     renumbered = any(i != j for i, j in pairs.items())
     for i, f in fa.items():
         g = fb[pairs[i]]
+        if f is g and not renumbered:
+            continue                # one object, one key (a copy of a graph with a fragment or two replaced)
         if type(f) is not type(g):
             return False
         if not isinstance(f, Fragment):
@@ -333,15 +337,31 @@ def _links_paired(f: Fragment, g: Fragment, pairs: dict) -> bool:
     return True
 
 
-def _colors(comps, succ, frag, tgt) -> list:
-    """Colours that every isomorphism keeps, node by node.  Down: a fragment's
+def _same_counts(colored, na: int) -> bool:
+    """Whether a's nodes (those under ``na``) and b's hold each colour of
+    ``colored`` ((node, colour) pairs) equally often."""
+    count: dict = {}
+    for n, c in colored:
+        k = (n < na, c)
+        count[k] = count.get(k, 0) + 1
+    return not any(count.get((False, c), 0) != v for (in_a, c), v in count.items() if in_a)
+
+
+def _down_colors(comps, succ, frag, tgt, intern: dict) -> dict:
+    """Colours that every isomorphism keeps, node by node, down: a fragment's
     fields and its inputs' colours, link by link; one strongly connected
     component at a time, inputs first, so an acyclic graph is coloured in one
     pass however deep it is, and only the members of a cycle are refined round
-    by round among themselves.  Up: the down colour and the colours of the
-    fragment's readers (by field), readers first."""
-    intern: dict = {}
+    by round among themselves.  ``intern`` numbers the colours (shared with
+    :func:`_up_colors`)."""
     down: dict = {}
+    signatures: dict = {}       # id -> _signature, for a fragment object both graphs hold (``frag`` keeps it alive)
+
+    def signature(f):
+        got = signatures.get(id(f))
+        if got is None:
+            got = signatures[id(f)] = _signature(f)
+        return got
 
     def key(n, local):
         return tuple(t if t is None or t == _DANGLING else down[t] if t in down else local[t]
@@ -350,9 +370,9 @@ def _colors(comps, succ, frag, tgt) -> list:
     for comp in comps:
         n = comp[0]
         if len(comp) == 1 and n not in succ[n]:         # not has_cycle: no cycle through n
-            down[n] = intern.setdefault(("dag", _signature(frag[n]), key(n, None)), len(intern))
+            down[n] = intern.setdefault(("dag", signature(frag[n]), key(n, None)), len(intern))
             continue
-        local = {n: intern.setdefault(("s", _signature(frag[n])), len(intern)) for n in comp}
+        local = {n: intern.setdefault(("s", signature(frag[n])), len(intern)) for n in comp}
         for _ in range(len(comp)):
             new = {n: intern.setdefault(("r", local[n], key(n, local)), len(intern)) for n in comp}
             stable = len(set(new.values())) == len(set(local.values()))
@@ -360,6 +380,12 @@ def _colors(comps, succ, frag, tgt) -> list:
             if stable:
                 break
         down.update(local)
+    return down
+
+
+def _up_colors(comps, tgt, down: dict, intern: dict) -> list:
+    """The colours up, node by node: the down colour and the colours of the
+    fragment's readers (by field), readers first."""
     readers = _readers(tgt)
     up: list = [None] * len(tgt)
     for comp in reversed(comps):
