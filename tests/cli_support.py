@@ -76,14 +76,17 @@ def _updated(base: Mapping[str, str], env: Optional[Mapping[str, Optional[str]]]
 _TEMP_NAMES = ("TMPDIR", "TEMP", "TMP")
 
 
-def _set_environ(wanted: Mapping[str, str]) -> None:
+def _set_environ(wanted: Mapping[str, str], now: Optional[Mapping[str, str]] = None) -> None:
     """os.environ made equal to ``wanted``, touching only the names that
     differ (each change is a putenv: clearing and refilling the whole
-    environment was a third of a short in-process run)."""
-    for k in [k for k in os.environ if k not in wanted]:
+    environment was a third of a short in-process run); ``now``: a copy of
+    os.environ as it is, where the caller has one (os.environ's own look-ups
+    encode and decode every name: half of this, twice a run)."""
+    now = dict(os.environ) if now is None else now
+    for k in [k for k in now if k not in wanted]:
         del os.environ[k]
     for k, v in wanted.items():
-        if os.environ.get(k) != v:
+        if now.get(k) != v:
             os.environ[k] = v
 
 
@@ -94,7 +97,7 @@ def _environment(env, cwd):
     run, as in a process started with it."""
     import tempfile
     saved_env, saved_cwd, saved_tempdir = dict(os.environ), os.getcwd(), tempfile.tempdir
-    _set_environ(_updated(saved_env, env))
+    _set_environ(_updated(saved_env, env), saved_env)
     if set(env or ()) & set(_TEMP_NAMES):
         tempfile.tempdir = None
     os.chdir(cwd or ROOT)
