@@ -166,6 +166,25 @@ def test_png_is_oiio_ociodisplay_of_the_linear_pixels(tmp_path):
     assert px.max() > 1.0 and got.max() < 255        # highlights rolled off, not clipped
 
 
+def test_the_default_configuration_goes_through_the_one_openimageio_keeps():
+    """OpenImageIO's default configuration is not named to ociodisplay (a name
+    opens it anew, and makes its processor, at each frame or band): the same
+    bytes as naming it, for a view that rolls off and for Raw, NaN, the
+    infinities and negatives included; any other configuration is named."""
+    from matc.imageio import tonemap
+    default = oiio.ColorConfig.default_colorconfig().configname()
+    assert tonemap._named(default) == {}
+    assert tonemap._named("ocio://studio-config-latest") == {"colorconfig": "ocio://studio-config-latest"} or \
+        default == "ocio://studio-config-latest"
+    px = np.random.default_rng(5).uniform(-1.0, 6.0, (9, 7, 3)).astype(np.float32)
+    px[0, :3] = (np.nan, np.inf, -np.inf)
+    for view in ("Raw", "ACES 2.0 - SDR 100 nits (Rec.709)"):
+        direct = oiio.ImageBufAlgo.ociodisplay(oiio.ImageBuf(np.nan_to_num(px, nan=0.0)), "sRGB - Display", view,
+                                               fromspace="Linear Rec.709 (sRGB)", colorconfig=default, nthreads=1)
+        want = np.asarray(direct.get_pixels(oiio.UINT8)).reshape(9, 7, -1)[..., :3]
+        assert np.array_equal(DisplayTransform(config=default, view=view).apply(px), want), view
+
+
 def test_exposure_scales_the_linear_light_before_the_transform():
     px = np.linspace(0.0, 4.0, 3 * 64, dtype=np.float32).reshape(8, 8, 3)
     plain, brighter = DisplayTransform(), DisplayTransform(exposure=1.0)

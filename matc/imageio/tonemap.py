@@ -83,8 +83,19 @@ class DisplayTransform:
         if self.exposure:
             px = px * np.float32(2.0 ** self.exposure)
         out = oiio.ImageBufAlgo.ociodisplay(oiio.ImageBuf(px), self.display, self.view, fromspace=SCENE_SPACE,
-                                            colorconfig=self.config, nthreads=1)
+                                            nthreads=1, **_named(self.config))
         if out.has_error:
             raise MatcError([diag("E901", f"OpenColorIO display transform failed: {out.geterror().strip()}")])
         h, w = px.shape[:2]
         return np.asarray(out.get_pixels(oiio.UINT8)).reshape(h, w, -1)[..., :3]
+
+
+def _named(config: str) -> dict:
+    """ociodisplay's ``colorconfig`` for ``config``: none where it is
+    OpenImageIO's default configuration (OCIO's built-in one unless $OCIO
+    names another), the one OpenImageIO keeps, with its processors, for the
+    process; a name opens the configuration anew and makes its processor at
+    every call (~30 CPU ms, where a 256x256 frame's Raw view takes 2: each
+    frame of an animation, each band of a sheet)."""
+    import OpenImageIO as oiio
+    return {} if oiio.ColorConfig.default_colorconfig().configname() == config else {"colorconfig": config}
