@@ -139,12 +139,16 @@ def _check_every_target(program, label="color", side="front", context=None, stag
     the fragment and compute stages' where ``stages_back`` (their material
     functions are the function form's; what differs is the entry point
     around them, which one material with a scene and the random graphs
-    compile back: glslang's HLSL front end takes ~0.5 CPU s a shader).
-    All made by one emit_shaders (the fragment and compute shaders' GLSL
-    compiled together), each as emit_shader makes it."""
+    compile back: glslang's HLSL front end takes ~0.5 CPU s a shader); the
+    points form's SPIR-V too.  All made by one emit_shaders (the fragment
+    and compute shaders' GLSL compiled together: the points form's with the
+    function form's harness, a run that compiles one shader otherwise, so
+    the wgpu tests find the points form's module made), each as emit_shader
+    makes it."""
     kw = dict(output=label, side=side, context=context)
     asked = [dict(target=t, stage=stage, **kw) for stage in ("fragment", "compute") for t in ("spirv", "hlsl", "msl")]
     asked += [dict(target="hlsl", hlsl_model=model, **kw) for model in ("5.0", "6.0")] + [dict(target="msl", **kw)]
+    asked.append(dict(target="spirv", glsl_form="points", **kw))
     made = iter(emit_shaders(program, asked))
     for stage in ("fragment", "compute"):
         res = next(made)        # spirv-val has accepted it (tools.run)
@@ -166,6 +170,8 @@ def _check_every_target(program, label="color", side="front", context=None, stag
             assert_hlsl_compiles(text + hlsl_entry(fn), "frag", "matc_check_main")
     res = next(made)
     assert_msl_parses(res.output.decode(), res.interface["function"])
+    res = next(made)        # spirv-val has accepted it (tools.run)
+    assert res.output[:4] == SPIRV_MAGIC and res.interface["form"] == "points", res.interface["form"]
 
 
 def test_every_target_for_a_small_material_with_a_scene():
