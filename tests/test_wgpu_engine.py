@@ -204,6 +204,26 @@ def test_random_graphs_on_wgpu(m, seed):
 # --------------------------------------------------------------------------- the bake engine
 
 
+def test_the_pipelines_kept_are_the_most_recently_used(compiled, tmp_path, monkeypatch):
+    """At its bound the engine lets the least recently used pipeline go, not
+    all of them (a run over many materials made a material's pipelines again
+    where a clearing fell among them); one used again is the newest."""
+    require_wgpu()
+    from matc.engines import wgpu_compute
+    from matc.engines.wgpu_compute import evaluate_wgpu
+    monkeypatch.setattr(wgpu_compute, "_PIPELINES", {})
+    monkeypatch.setattr(wgpu_compute, "_KEPT_PIPELINES", 1)      # two kept
+    pts, made = plane_points(3, 2), {}
+    for name, grey in (("a", 0.25), ("b", 0.5), ("a", 0.25), ("c", 0.75)):
+        m = compiled(f"material {name} {{ output color(front: {grey}) }}\n", tmp_path, f"{name}.mat")
+        before = list(wgpu_compute._PIPELINES)
+        got = evaluate_wgpu(m, "color", "front", points=pts, context=BakeContext())
+        assert np.all(got == np.float32(grey)), name
+        made.setdefault(name, [k for k in wgpu_compute._PIPELINES if k not in before])
+    assert [len(keys) for keys in made.values()] == [1, 1, 1]
+    assert list(wgpu_compute._PIPELINES) == made["a"] + made["c"]       # b, the least recently used, went
+
+
 @pytest.mark.parametrize("samples", [1, 4])
 def test_wgpu_and_numpy_bake_the_same_bits_in_any_bands(compiled_file, samples):
     require_wgpu()

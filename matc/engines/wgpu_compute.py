@@ -114,7 +114,12 @@ def _blank():
     return np.zeros((1, 1, 4), np.float32)
 
 
-_PIPELINES: dict = {}       # (source, form) -> (pipeline, group layouts)
+#: (source, form, layouts, constants) -> (pipeline, group layouts), the most
+#: recently used last: lavapipe compiles the module when a pipeline is made
+#: (~30 CPU ms), and a run of many materials passed the bound in the middle of
+#: one, whose pipelines a clearing of them all made again
+_PIPELINES: dict = {}
+_KEPT_PIPELINES = 32
 
 
 def fixed_constants(interface) -> dict:
@@ -138,8 +143,10 @@ class _Bound:
         scene_layout, scene_entries, self.keep = _scene_group(res.interface, material, context)
         constants = fixed_constants(res.interface) if fix_scene else {}
         key = (res.source, repr(form_layout), repr(scene_layout), repr(sorted(constants.items())))
-        got = _PIPELINES.get(key)
-        if got is None:
+        got = _PIPELINES.pop(key, None)
+        if got is not None:
+            _PIPELINES[key] = got       # the most recently used again
+        else:
             t0 = time.perf_counter()
             try:
                 module = dev.create_shader_module(code=res.source)
@@ -154,8 +161,8 @@ class _Bound:
                                         **({"constants": constants} if constants else {})})
             if timings is not None:
                 timings.compile_s += time.perf_counter() - t0
-            if len(_PIPELINES) > 32:
-                _PIPELINES.clear()
+            while len(_PIPELINES) > _KEPT_PIPELINES:
+                _PIPELINES.pop(next(iter(_PIPELINES)), None)       # the least recently used
             got = _PIPELINES[key] = (pipeline, layouts)
         self.pipeline, self.layouts = got
         self.scene = guarded("to bind the scene", dev.create_bind_group, layout=self.layouts[0],
