@@ -3,6 +3,7 @@ from the tools themselves (glslang's GLSL and HLSL front ends, spirv-val,
 SPIRV-Cross), or a clean skip where a tool is not installed."""
 from __future__ import annotations
 
+import functools
 import re
 import shutil
 import subprocess
@@ -106,8 +107,12 @@ def assert_msl_parses(text: str, function: dict | None):
     assert re.search(rf"^float3 {function['name']}\({re.escape(params)}[,)]", code, re.M), function["name"]
 
 
+@functools.lru_cache(maxsize=None)
 def wgpu_device():
-    """A wgpu device with push constants ("immediates"), or a clean skip."""
+    """A wgpu device with push constants ("immediates"), or a clean skip; one
+    for the process (each asked for an adapter and a device anew, ~10 CPU ms,
+    and made the pipelines of one test's SPIR-V again for the next: a
+    pipeline is a device's)."""
     try:
         import wgpu
     except ImportError:

@@ -79,18 +79,21 @@ def emit_shaders(program, requests: list) -> list:
     Apple build's MSL of one material, say, or each stage's.  Their GLSL is
     compiled together where their stages differ (spirv.compile_spirv_many:
     one glslang run for a fragment and a compute shader) and once where it
-    is the same (HLSL and MSL translate one module)."""
+    is the same (HLSL and MSL translate one module); the GLSL of requests
+    that differ in their target or shader model only is emitted once."""
+    emitted: dict = {}
     made = [_glsl(program, r["target"], r.get("stage"), r.get("glsl_form", "functions"), r.get("hlsl_model", "5.0"),
-                  {k: v for k, v in r.items() if k not in ("target", "stage", "glsl_form", "hlsl_model")})
+                  {k: v for k, v in r.items() if k not in ("target", "stage", "glsl_form", "hlsl_model")}, emitted)
             for r in requests]
     glsl = [m for m in made if not isinstance(m, Shader)]
     modules = spirv.compile_spirv_many([(m.source, m.form, m.target) for m in glsl])
     return [m if isinstance(m, Shader) else _finish(m, modules[(m.source, m.form)]) for m in made]
 
 
-def _glsl(program, target: str, stage, glsl_form: str, hlsl_model: str, glsl: dict):
-    """The finished Shader of a target the tools have no part in; else its _Glsl."""
-    from matc.backends.glsl import emit_glsl
+def _glsl(program, target: str, stage, glsl_form: str, hlsl_model: str, glsl: dict, emitted=None):
+    """The finished Shader of a target the tools have no part in; else its
+    _Glsl (its emit_glsl result from ``emitted``, where given, when the same
+    form, dialect and keywords were emitted before)."""
     form = resolve_form(target, stage, glsl_form)
     if hlsl_model not in cross.HLSL_MODELS:
         raise _usage(f"HLSL shader model {hlsl_model} is not one of {', '.join(cross.HLSL_MODELS)}")
@@ -101,7 +104,7 @@ def _glsl(program, target: str, stage, glsl_form: str, hlsl_model: str, glsl: di
         res = emit_wgsl(program, form=form, **glsl)
         return Shader(res.source.encode("utf-8", "backslashreplace"), res.interface)
     dialect = "opengl" if target == "glsl" else "vulkan"
-    res = emit_glsl(program, form=form, dialect=dialect, **glsl)
+    res = _emitted(program, form, dialect, glsl, {} if emitted is None else emitted)
     if target in ("glsl", "glsl-vulkan"):
         return Shader(res.source.encode("utf-8", "backslashreplace"), res.interface)
     source = res.source
@@ -114,6 +117,21 @@ def _glsl(program, target: str, stage, glsl_form: str, hlsl_model: str, glsl: di
     if form == "function":
         source = spirv.harness(source, res.interface["function"])
     return _Glsl(target, form, hlsl_model, res, source)
+
+
+def _emitted(program, form: str, dialect: str, glsl: dict, emitted: dict):
+    """emit_glsl's result, once for each form, dialect and keywords in
+    ``emitted`` (a context told by its identity); a result used again has an
+    interface of its own (a caller may change the one it is given)."""
+    import copy
+    from matc.backends.glsl import emit_glsl
+    key = (form, dialect, tuple(sorted((k, v if isinstance(v, (str, int, float, type(None))) else ("id", id(v)))
+                                       for k, v in glsl.items())))
+    res = emitted.get(key)
+    if res is None:
+        res = emitted[key] = emit_glsl(program, form=form, dialect=dialect, **glsl)
+        return res
+    return res._replace(interface=copy.deepcopy(res.interface))
 
 
 def _finish(made: _Glsl, spv: bytes) -> Shader:

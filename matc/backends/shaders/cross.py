@@ -68,8 +68,11 @@ def name_tables(text: str) -> str:
         if name is not None and name not in renames.values() \
                 and (name not in text or not re.search(rf"\b{name}\b", text)):
             renames.setdefault(ident, name)
-    # one pass over the text for every id (a pass an id cost ~5 ms of a 90 KB translation)
-    return re.sub(r"\b_\d+\b", lambda m: renames.get(m[0], m[0]), text) if renames else text
+    # one pass over the text for every id (a pass an id cost ~5 ms of a 90 KB translation),
+    # matching the renamed ids only (a call back at each of SPIRV-Cross's ids was most of it)
+    if not renames:
+        return text
+    return re.sub(rf"\b(?:{'|'.join(map(re.escape, renames))})\b", lambda m: renames[m[0]], text)
 
 
 def _rename_scene_hlsl(text: str) -> str:
