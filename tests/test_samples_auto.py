@@ -197,3 +197,28 @@ def test_a_texture_set_takes_the_most_any_of_its_maps_needs(tmp_path, board):
     for name in ("albedo", "height"):           # one count for the whole set, recorded in each file
         rec = json.loads(_read(tmp_path / f"{name}.png")[1].get_string_attribute("matc:samples_auto"))
         assert rec["samples"] == 4
+
+
+@pytest.mark.parametrize("size, dtype", [((4, 4), "float32"), ((300, 200), "float64")])
+def test_probes_of_several_counts_are_each_count_s_probe_from_one_walk_a_band(monkeypatch, size, dtype):
+    """The reference and the first count are probed together (most materials
+    need no more): the same bits as probing each alone, in fewer walks of the
+    graph (the walk's cost for each fragment is most of a small bake's probe)."""
+    from matc.engines import evaluate as ev
+    from matc.engines.bands import BAND_POINTS, BakeSettings
+    from matc.frontend.loader import load_source
+    loaded = load_source(NOISE.replace("16000", "7"), "m.mat")
+    assert not loaded.diagnostics
+    material = loaded.materials[0]
+    settings = BakeSettings(width=size[0], height=size[1], precision=dtype)
+    pixels = sampling.probe_pixels(*size)
+    context = ev.BakeContext()
+    walks = []
+    real = ev.evaluate_roots
+    monkeypatch.setattr(ev, "evaluate_roots", lambda *a, **k: walks.append(len(k["points"]["u"])) or real(*a, **k))
+    alone = [sampling.probe(material, settings, context, n, pixels) for n in (256, 1, 9)]
+    walked = len(walks)
+    together = sampling.probes(material, settings, context, (256, 1, 9), pixels)
+    assert [a.tobytes() for a in alone] == [t.tobytes() for t in together]
+    bands = -(-len(pixels[0]) // (BAND_POINTS // 266))
+    assert len(walks) - walked == bands < walked and max(walks) <= BAND_POINTS

@@ -141,22 +141,38 @@ def probe_pixels(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
 def probe(material, settings, context, samples: int, pixels, root: Optional[int] = None) -> np.ndarray:
     """The probe pixels baked at ``samples``, in the file's channels, flat
     (``root``: that fragment's colour instead of the settings' output)."""
+    return probes(material, settings, context, (samples,), pixels, root)[0]
+
+
+def probes(material, settings, context, counts: tuple, pixels, root: Optional[int] = None) -> list:
+    """:func:`probe` at each of ``counts`` samples, from one walk of the
+    graph a band of pixels: the walk's cost for each fragment, whatever the
+    points, is most of a small bake's probe (the points are evaluated each
+    on its own: the values are those of a walk a count)."""
     from matc.engines.bands import BAND_POINTS, sample_mean, to_channels
-    from matc.engines.evaluate import evaluate, evaluate_roots, plane_points
+    from matc.engines.evaluate import evaluate, evaluate_roots, plane_points, surface_points
+    from matc.ir.context import BakeContext
     cols, rows = pixels
-    step = max(1, BAND_POINTS // samples)
-    out = []
+    step = max(1, BAND_POINTS // sum(counts))
+    out: list = [[] for _ in counts]
     for a in range(0, len(cols), step):
-        pts = plane_points(settings.width, settings.height, context=context, samples=samples, side=settings.side,
-                           dtype=settings.dtype, pixels=(cols[a:a + step], rows[a:a + step]))
+        parts = [plane_points(settings.width, settings.height, context=context, samples=n, side=settings.side,
+                              dtype=settings.dtype, pixels=(cols[a:a + step], rows[a:a + step])) for n in counts]
+        pts = parts[0] if len(parts) == 1 else surface_points(
+            np.concatenate([p["u"] for p in parts]), np.concatenate([p["v"] for p in parts]),
+            context=context or BakeContext(), side=settings.side, dtype=settings.dtype)
         if root is None:
             vals = evaluate(material, settings.label, settings.side, points=pts, context=context,
                             dtype=settings.dtype)
         else:
             vals = evaluate_roots(material, [root], points=pts, context=context, dtype=settings.dtype)[0]
-        px = sample_mean(vals.reshape(1, -1, samples, 3), 2, settings.dtype)
-        out.append((to_channels(px, settings) if root is None else px).reshape(-1))
-    return np.concatenate(out)
+        at = 0
+        for got, n, p in zip(out, counts, parts):
+            size = len(p["u"])
+            px = sample_mean(vals[at:at + size].reshape(1, -1, n, 3), 2, settings.dtype)
+            got.append((to_channels(px, settings) if root is None else px).reshape(-1))
+            at += size
+    return [np.concatenate(got) for got in out]
 
 
 def error_steps(got: np.ndarray, reference: np.ndarray, encoding: Encoding) -> tuple[float, float]:
@@ -187,11 +203,13 @@ def choose_samples(material, settings, context, encoding: Encoding, root: Option
     # a row of a wide bake holds at most MAX_ROW_SAMPLES samples: fewer counts are open to it
     counts = [n for n in CANDIDATES if not image_size_problems(settings.width, settings.height, n)] or [1]
     pixels = probe_pixels(settings.width, settings.height)
-    reference = probe(material, settings, context, REFERENCE_SAMPLES, pixels, root)
+    # the reference and the first count together: most materials need no more
+    reference, first = probes(material, settings, context, (REFERENCE_SAMPLES, counts[0]), pixels, root)
     probed = len(pixels[0])
     tried = []
     for n in counts:
-        steps, err = error_steps(probe(material, settings, context, n, pixels, root), reference, encoding)
+        got = first if n == counts[0] else probe(material, settings, context, n, pixels, root)
+        steps, err = error_steps(got, reference, encoding)
         tried.append((n, steps))
         if steps < 0.5:
             return SamplingChoice(n, steps, err, encoding.target, REFERENCE_SAMPLES, probed, True, tuple(tried))
