@@ -315,6 +315,35 @@ def test_bytes_input():
     assert diags[0].code == "E503" and "UTF-8" in diags[0].message
 
 
+def test_a_document_reads_the_same_whatever_its_white_space_and_key_spelling():
+    """Plain keys are read a faster way than keys with escapes, a '/' or a
+    '~' (their pointers escaped), and than what is wrong: the same values, the
+    same places, the same findings either way."""
+    good = {"format": "matc-graph", "version": 1,
+            "materials": [{"name": "m", "fragments": [GOOD, {"id": 2, "fragment": "output", "label": "color",
+                                                             "front": 1, "back": None}]}]}
+    texts = [json.dumps(good), json.dumps(good, indent=3), json.dumps(good, separators=(",", ":")),
+             json.dumps(good, indent="\t", separators=(" ,\r\n", "\n :  "))]
+    spelt = [t.replace('"fragment"', '"\\u0066ragment"') for t in texts]
+    read = [from_json(t, "x.json") for t in texts + spelt]
+    assert all(not diags for _, diags in read)
+    assert all([keyed(m) for m in p.materials] == [keyed(m) for m in read[0][0].materials] for p, _ in read)
+    for t in texts + spelt:             # each fragment's span is where its object is
+        (m,) = from_json(t, "x.json")[0].materials
+        starts = [k for k, c in enumerate(t) if c == "{"][2:]
+        assert [(f.span.line, f.span.col) for f in m.fragments.values()] == \
+            [(t[:k].count("\n") + 1, k - t.rfind("\n", 0, k)) for k in starts]
+    # a key twice is that, at the second, before its missing colon; a '/' and a '~' escaped in the pointer
+    for second in ('"red" 2', '"\\u0072ed" 2'):
+        (d,) = from_json('{"red": 1,\n  ' + second + "}", "x.json")[1]
+        assert d.message == "not valid JSON: duplicate key 'red'" and (d.span.line, d.span.col) == (2, 3)
+    text = json.dumps(dict(good, **{"a/b~c": 1}), indent=1)
+    (d,) = from_json(text, "x.json")[1]
+    at = text.index('"a/b~c"')
+    assert d.message.startswith("at /a~1b~0c: unknown key 'a/b~c'")
+    assert (d.span.line, d.span.col) == (text[:at].count("\n") + 1, at - text.rfind("\n", 0, at))
+
+
 def test_lone_surrogate_is_refused():
     _, diags = from_json(doc({"id": 1, "fragment": "animation", "label": "\\ud800"}).replace("\\\\", "\\"))
     assert diags and diags[0].code == "E503"

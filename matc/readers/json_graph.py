@@ -110,10 +110,10 @@ class _Doc:
         return s, end
 
     def _number(self, i: int):
-        if self.text.startswith("-Infinity", i):
-            raise _SyntaxError("-Infinity is not JSON; write the string \"-inf\"", i)
         m = NUMBER_RE.match(self.text, i)
         if m is None:
+            if self.text.startswith("-Infinity", i):
+                raise _SyntaxError("-Infinity is not JSON; write the string \"-inf\"", i)
             raise _SyntaxError("a malformed number", i)
         whole, frac, exp = m.groups()
         lit = m.group(0)
@@ -130,33 +130,63 @@ class _Doc:
             v = int(lit)
         return v, m.end()
 
+    # A key that needs no unescaping, its colon and the white space either
+    # side, in one match; the white space, separator or closer and white space
+    # after a value in another: the common case of a document matc wrote, in
+    # two matches a member instead of a call each for the key, the colon, the
+    # comma and three runs of white space.  Anything else (an escape in the
+    # key, a missing colon, an end) goes the general way, which says what is wrong.
+    _KEY = re.compile(r'"([^"\\\x00-\x1f]*)"[ \t\n\r]*:[ \t\n\r]*')
+    _NEXT = re.compile(r"[ \t\n\r]*(?:(,)[ \t\n\r]*|([]}]))")
+
+    def _key(self, i: int, ptr: str, out: dict):
+        """(the key at ``i``, one ``out`` has not, its pointer, where its value starts)."""
+        t = self.text
+        m = self._KEY.match(t, i)
+        if m is not None and m.group(1).isascii():
+            key, j = m.group(1), m.end()
+            if key in out:
+                raise _SyntaxError(f"duplicate key {key!r}", i)
+        else:
+            if i >= len(t) or t[i] != '"':
+                raise _SyntaxError("expected a key string in double quotes", i)
+            key, j = self._string(i)
+            if key in out:
+                raise _SyntaxError(f"duplicate key {key!r}", i)
+            j = self._ws(j)
+            if j >= len(t) or t[j] != ":":
+                raise _SyntaxError("expected ':' after the key", j)
+            j = self._ws(j + 1)
+        sub = f"{ptr}/{key.replace('~', '~0').replace('/', '~1')}" if "~" in key or "/" in key else f"{ptr}/{key}"
+        self.key_at[sub] = i
+        return key, sub, j
+
     def _object(self, i: int, ptr: str, depth: int):
         t = self.text
         out: dict = {}
         i = self._ws(i + 1)
         if i < len(t) and t[i] == "}":
             return out, i + 1
+        follow, key_match, key_at = self._NEXT.match, self._KEY.match, self.key_at
         while True:
-            if i >= len(t) or t[i] != '"':
-                raise _SyntaxError("expected a key string in double quotes", i)
-            kstart = i
-            key, i = self._string(i)
-            sub = f"{ptr}/{key.replace('~', '~0').replace('/', '~1')}"
-            if key in out:
-                raise _SyntaxError(f"duplicate key {key!r}", kstart)
-            self.key_at[sub] = kstart
-            i = self._ws(i)
-            if i >= len(t) or t[i] != ":":
-                raise _SyntaxError("expected ':' after the key", i)
-            i = self._ws(i + 1)
+            m = key_match(t, i)
+            key = m.group(1) if m is not None else ""
+            if key and key.isascii() and key not in out and "~" not in key and "/" not in key:
+                sub = f"{ptr}/{key}"
+                key_at[sub] = i
+                i = m.end()
+            else:               # the rest, and what is wrong
+                key, sub, i = self._key(i, ptr, out)
             out[key], i = self._value(i, sub, depth + 1)
-            i = self._ws(i)
-            if i < len(t) and t[i] == ",":
-                i = self._ws(i + 1)
-                continue
-            if i < len(t) and t[i] == "}":
-                return out, i + 1
-            raise _SyntaxError("expected ',' or '}' in an object", i)
+            m = follow(t, i)
+            if m is not None:
+                if m.group(1) is not None:
+                    i = m.end()
+                    continue
+                if m.group(2) == "}":
+                    return out, m.end()
+                i = m.start(2)
+            raise _SyntaxError("expected ',' or '}' in an object", self._ws(i))
 
     def _array(self, i: int, ptr: str, depth: int):
         t = self.text
@@ -164,16 +194,19 @@ class _Doc:
         i = self._ws(i + 1)
         if i < len(t) and t[i] == "]":
             return out, i + 1
+        follow = self._NEXT.match
         while True:
             v, i = self._value(i, f"{ptr}/{len(out)}", depth + 1)
             out.append(v)
-            i = self._ws(i)
-            if i < len(t) and t[i] == ",":
-                i = self._ws(i + 1)
-                continue
-            if i < len(t) and t[i] == "]":
-                return out, i + 1
-            raise _SyntaxError("expected ',' or ']' in an array", i)
+            m = follow(t, i)
+            if m is not None:
+                if m.group(1) is not None:
+                    i = m.end()
+                    continue
+                if m.group(2) == "]":
+                    return out, m.end()
+                i = m.start(2)
+            raise _SyntaxError("expected ',' or ']' in an array", self._ws(i))
 
 
 # =========================================================================== the schema's findings, in words
