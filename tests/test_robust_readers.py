@@ -229,8 +229,34 @@ def _with(doc, path, text: str, holed: str | None = None) -> str:
 
 @functools.lru_cache(maxsize=None)
 def _validator():
+    """jsonschema's validator of the schema, which finds an item of an array
+    valid once: an item equal to one found valid before (the same JSON
+    text, types told apart) under the same ``items`` part is valid again,
+    as the schema has no keyword that looks beyond the item (no
+    $dynamicRef, no unevaluated*), so checking it again would only repeat
+    that finding.  Each document of the test below is DOC with one value
+    replaced: its other fragments are DOC's, checked once, not once a
+    document (the schema's walk of them was nine tenths of the file's CPU)."""
     import jsonschema
-    return jsonschema.Draft202012Validator(json.loads(SCHEMA_PATH.read_text()))
+    from jsonschema import _keywords
+    schema = json.loads(SCHEMA_PATH.read_text())
+    assert not re.search(r'"\$dynamic|"\$recursive|"unevaluated', SCHEMA_PATH.read_text())
+    valid: set = set()
+
+    def items(validator, sub, instance, schema_part):
+        if sub is False or schema_part.get("prefixItems") or not validator.is_type(instance, "array"):
+            yield from _keywords.items(validator, sub, instance, schema_part)
+            return
+        for index, item in enumerate(instance):
+            seen = (id(sub), json.dumps(item))
+            if seen in valid:
+                continue
+            errors = list(validator.descend(instance=item, schema=sub, path=index))
+            if not errors:
+                valid.add(seen)
+            yield from errors
+    once = jsonschema.validators.extend(jsonschema.Draft202012Validator, {"items": items})
+    return once(schema)
 
 
 def _schema_valid(text: str) -> bool:
