@@ -236,7 +236,7 @@ def _validator():
     $dynamicRef, no unevaluated*), so checking it again would only repeat
     that finding.  Each document of the test below is DOC with one value
     replaced: its other fragments are DOC's, checked once, not once a
-    document (the schema's walk of them was nine tenths of the file's CPU)."""
+    document (their walks were over a third of that test's CPU)."""
     import jsonschema
     from jsonschema import _keywords
     schema = json.loads(SCHEMA_PATH.read_text())
