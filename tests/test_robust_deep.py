@@ -319,6 +319,47 @@ def test_deep_work_belongs_to_the_caller_s_run():
         assert source_of("deep.mat") == "text"
 
 
+def _fits(fn, frames: int) -> bool:
+    """Whether ``fn()`` runs in ``frames`` frames above this one without a RecursionError."""
+    n, f = 0, sys._getframe()
+    while f is not None:
+        n, f = n + 1, f.f_back
+    old = sys.getrecursionlimit()
+    sys.setrecursionlimit(n + frames)
+    try:
+        fn()
+        return True
+    except RecursionError:
+        return False
+    finally:
+        sys.setrecursionlimit(old)
+
+
+def test_work_on_a_shallow_text_runs_on_the_caller_s_stack_and_fits_there():
+    """run_deep_for: a text of at most SHALLOW_NESTING brackets and minus
+    signs is worked on by the calling thread (no thread to start), one with
+    more, or a caller near its recursion limit, on a deep thread; and the
+    formatter lays out every construct as deep as such a text nests in
+    fewer than SHALLOW_FRAMES frames."""
+    import threading
+    from matc.frontend.format import _format
+    from matc.system import deep
+    me = threading.current_thread()
+    assert deep.run_deep_for("(" * deep.SHALLOW_NESTING, threading.current_thread) is me
+    assert deep.run_deep_for("(" * (deep.SHALLOW_NESTING - 1) + "-", threading.current_thread) is me
+    assert deep.run_deep_for("(" * deep.SHALLOW_NESTING + "[", threading.current_thread) is not me
+
+    def near_the_limit(n):
+        return deep.run_deep_for("()", threading.current_thread) if n == 0 else near_the_limit(n - 1)
+    assert near_the_limit(deep._frames_left() - deep.SHALLOW_FRAMES + 5) is not me
+    for name, construct in CONSTRUCTS.items():      # as deep as a shallow text nests (chains: 100 long)
+        n = 1
+        while n < 100 and sum(map(construct(n + 1).count, "([{-")) <= deep.SHALLOW_NESTING:
+            n += 1
+        text = construct(n)
+        assert _fits(lambda: _format(text, "x.mat"), deep.SHALLOW_FRAMES), name
+
+
 # --------------------------------------------------------------------------- deep nesting through every reader and command
 
 def _clamps(n):

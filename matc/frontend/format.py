@@ -211,14 +211,15 @@ def format_source(text: str, path: str = "<input>", chunks=None) -> str:
     diagnostics) when it does not parse: fmt never guesses.  ``chunks``: two
     matc.frontend.chunks.ChunkCache, for the text and for the result (an
     editor's document formatted again after an edit re-parses only what changed)."""
-    from matc.system.deep import run_deep
-    return run_deep(_format, text.replace("\r\n", "\n"), path, chunks, tree=False)[0]
+    from matc.system.deep import run_deep_for
+    text = text.replace("\r\n", "\n")
+    return run_deep_for(text, _format, text, path, chunks, tree=False)[0]
 
 
 def format_parsed(text: str, path: str = "<input>", chunks=None):
     """(``text`` in the canonical layout, the parse of that layout): the
     formatter checks its layout by parsing it, and a caller that goes on to
     compile the layout (matc import) lowers that parse instead of a third."""
-    from matc.system.deep import run_deep
+    from matc.system.deep import run_deep_for
     text = text.replace("\r\n", "\n")
-    return run_deep(_format, text, path, chunks)
+    return run_deep_for(text, _format, text, path, chunks)

@@ -112,10 +112,10 @@ def format_pieces(text: str, path: str, chunks=None, cache: Optional[PieceCache]
     Raises MatcError as format_source does."""
     from matc.frontend.chunks import Unshared, owner
     from matc.frontend.format import format_source
-    from matc.system.deep import run_deep
+    from matc.system.deep import run_deep_for
     text = text.replace("\r\n", "\n")
     kept: list = []     # the text's tokens, where a clean parse of it kept them
-    module = run_deep(_parsed, text, path, chunks, share, kept)
+    module = run_deep_for(text, _parsed, text, path, chunks, share, kept)
     pieces = cut(text, module)
     if pieces is None and share is not None:
         raise Unshared()        # laid out whole, by one process
@@ -128,7 +128,7 @@ def format_pieces(text: str, path: str, chunks=None, cache: Optional[PieceCache]
     trees = {p.text: (module.items[k], p) for k, p in chosen}
     comment_lines = [c.span.line for c in module.comments]
     lexed = _Lexed(kept)
-    laid = run_deep((cache or PieceCache()).laid_out, path, [p.text for _, p in chosen],
+    laid = run_deep_for(text, (cache or PieceCache()).laid_out, path, [p.text for _, p in chosen],
                     lambda t: _laid_out(t, path, *_piece_module(module, comment_lines, *trees[t]), lexed))
     # the file's first piece is the one at its first line (a share's first may be another)
     return [(p, separator(p, k if share is None else int(p.first_line > 1)) + new) for (k, p), new in zip(chosen, laid)]

@@ -72,6 +72,41 @@ def run_deep(fn, *args, **kwargs):
     return fn(*args, **kwargs)        # no thread to be had: the caller's stack and limit
 
 
+#: Brackets and minus signs a text may hold in all and be worked on by
+#: run_deep_for on the caller's own stack: its nesting is at most that many
+#: levels (each level opens a bracket or is a minus sign).
+SHALLOW_NESTING = 40
+#: Frames left under the limit that such work needs: the formatter takes ~2
+#: a level and ~10 besides (measured; tests/test_robust_deep holds it to
+#: this), and a first call's lazy imports some tens more.
+SHALLOW_FRAMES = 4 * SHALLOW_NESTING + 60
+_NESTING_CHARS = "([{-"
+
+
+def run_deep_for(text: str, fn, *args, **kwargs):
+    """:func:`run_deep` of work on ``text`` (a parse or a layout of it), or
+    ``fn(*args, **kwargs)`` on the caller's own stack and in its context
+    where the text cannot nest deep enough to need more: at most
+    SHALLOW_NESTING brackets and minus signs in all, with SHALLOW_FRAMES
+    frames left under the recursion limit.  A thread with its own stack
+    costs ~0.1 ms to start, half the formatting of a short text (an imported
+    fragment, a declaration the language server lays out)."""
+    if sum(map(text.count, _NESTING_CHARS)) <= SHALLOW_NESTING and _frames_left() >= SHALLOW_FRAMES:
+        from matc.system.collector import paused
+        with paused():
+            return fn(*args, **kwargs)
+    return run_deep(fn, *args, **kwargs)
+
+
+def _frames_left() -> int:
+    """Frames this thread may still add under the recursion limit."""
+    n, f = 0, sys._getframe()
+    while f is not None:
+        n += 1
+        f = f.f_back
+    return sys.getrecursionlimit() - n
+
+
 def _start(size: int, context: contextvars.Context, fn, args, kwargs):
     """(thread, result, error) of ``fn`` started in ``context`` on a thread
     with a ``size`` stack, or None where that stack cannot be had."""
