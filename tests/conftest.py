@@ -19,6 +19,16 @@ import cli_support
 # verse_host, verse_host_factory, lossy_proxy: the test-side Verse host (tests/verse/README.md)
 pytest_plugins = ["verse.fixtures"]
 
+# Mesa's software drivers (llvmpipe for GL, lavapipe for Vulkan) compile each
+# shader with LLVM, and on a fresh machine Mesa's shader cache is empty: there
+# the GL and WebGPU tests spent ~290 of the suite's ~790 CPU s compiling.
+# Four-wide (SSE) code instead of eight-wide (AVX2) compiles in two thirds of
+# the time (tests/test_shaders, test_wgpu_engine and test_glsl_gl with an empty
+# cache: 375 -> 250 CPU s) and runs every shader the same per invocation: the
+# bit-for-bit tests against the evaluator pass either way.  A width the
+# person running the tests chose is kept; child processes inherit it.
+os.environ.setdefault("LP_NATIVE_VECTOR_WIDTH", "128")
+
 _CACHE = tempfile.mkdtemp(prefix="matc-test-cache-")
 # The folder this file chose (in this process or in the one that started a
 # worker) is replaced; one the user chose is kept.
