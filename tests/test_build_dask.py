@@ -56,10 +56,7 @@ class Cluster:
         sched_file = self.dir / "scheduler.json"
         self.scheduler = self._start("distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
                                      "--dashboard-address", "127.0.0.1:0", "--scheduler-file", str(sched_file))
-        deadline = time.monotonic() + 60
-        while not sched_file.exists() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        self.address = json.loads(sched_file.read_text())["address"]
+        self.address = self._address(sched_file, deadline=time.monotonic() + 60)
         assert self.address.startswith("tcp://127.0.0.1:")
         self.workers = [self._start("distributed.cli.dask_worker", self.address, "--nworkers", "1",
                                     "--nthreads", "1", "--host", "127.0.0.1", "--dashboard-address",
@@ -69,6 +66,19 @@ class Cluster:
             import distributed
             with distributed.Client(self.address, timeout=30) as c:
                 c.wait_for_workers(workers, timeout=60)
+
+    @staticmethod
+    def _address(sched_file: Path, deadline: float) -> str:
+        """The scheduler's address from its file, once the file is whole: the
+        scheduler writes it in place, so a read may find it made and still
+        empty or cut short (a JSONDecodeError in a loaded suite)."""
+        while True:
+            try:
+                return json.loads(sched_file.read_text())["address"]
+            except (FileNotFoundError, ValueError, KeyError):
+                if time.monotonic() > deadline:
+                    raise
+            time.sleep(0.1)
 
     def _start(self, module, *args):
         return subprocess.Popen([sys.executable, "-m", module, *args], env=self.env, cwd=self.dir,
