@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 
 from cli_support import matc
 from glsl_support import functions_harness
@@ -241,10 +241,20 @@ def test_every_target_for_every_stdlib_material(path):
     _check_every_target(_program(path), stages_back=False)
 
 
+def _displacement_whose_back_is_an_output():
+    """A graph hypothesis found: the front side is sound, the back links to
+    an output, which the fragment stage (both sides) refuses."""
+    from matc.ir.fragments import Color, Material, Output
+    black = Color(red=0.0, green=0.0, blue=0.0)
+    return Material(name="m", fragments={0: black, 2: Output(label="color", front=None, back=None),
+                                         3: Output(label="displacement", front=0, back=2)})
+
+
 @pytest.mark.slow
 @settings(max_examples=int(os.environ.get("MATC_SHADER_EXAMPLES", "4")), deadline=None,
           suppress_health_check=list(HealthCheck))
 @given(__import__("test_glsl_gl")._graphs())
+@example(_displacement_whose_back_is_an_output())
 def test_every_target_for_random_graphs(material):
     from matc.ir.fragments import Program
     need("glslangValidator", "spirv-val", "spirv-cross")
@@ -254,8 +264,9 @@ def test_every_target_for_random_graphs(material):
     except StopIteration:
         return          # nothing linked: nothing to draw
     context = BakeContext(layers={**DEFAULT_LAYERS, **{n: "position" for n in _layers(material)}})
-    try:
-        emit_glsl(program, form="function", output=label, side=side, context=context)
+    try:            # the fragment form reads both sides: a wrong link on the other side is refused there
+        for form in ("function", "fragment"):
+            emit_glsl(program, form=form, output=label, side=side, context=context)
     except MatcError:
         return          # what the GLSL back-end refuses (test_glsl_gl checks it refuses as the evaluator)
     _check_every_target(program, label, side, context)
