@@ -56,16 +56,21 @@ class Cluster:
         sched_file = self.dir / "scheduler.json"
         self.scheduler = self._start("distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
                                      "--dashboard-address", "127.0.0.1:0", "--scheduler-file", str(sched_file))
-        self.address = self._address(sched_file, deadline=time.monotonic() + 60)
-        assert self.address.startswith("tcp://127.0.0.1:")
-        self.workers = [self._start("distributed.cli.dask_worker", self.address, "--nworkers", "1",
-                                    "--nthreads", "1", "--host", "127.0.0.1", "--dashboard-address",
-                                    "127.0.0.1:0", "--no-nanny", "--preload", str(PRELOAD))
-                        for _ in range(workers)]
-        if workers:
-            import distributed
-            with distributed.Client(self.address, timeout=30) as c:
-                c.wait_for_workers(workers, timeout=60)
+        self.workers = []
+        try:        # a cluster that never came up is stopped too, not left running past the suite
+            self.address = self._address(sched_file, deadline=time.monotonic() + 60)
+            assert self.address.startswith("tcp://127.0.0.1:")
+            self.workers = [self._start("distributed.cli.dask_worker", self.address, "--nworkers", "1",
+                                        "--nthreads", "1", "--host", "127.0.0.1", "--dashboard-address",
+                                        "127.0.0.1:0", "--no-nanny", "--preload", str(PRELOAD))
+                            for _ in range(workers)]
+            if workers:
+                import distributed
+                with distributed.Client(self.address, timeout=30) as c:
+                    c.wait_for_workers(workers, timeout=60)
+        except BaseException:
+            self.close()
+            raise
 
     @staticmethod
     def _address(sched_file: Path, deadline: float) -> str:
