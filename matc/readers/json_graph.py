@@ -167,7 +167,7 @@ class _Doc:
         i = self._ws(i + 1)
         if i < len(t) and t[i] == "}":
             return out, i + 1
-        follow, key_match, key_at = self._NEXT.match, self._KEY.match, self.key_at
+        after, key_match, key_at = self._after, self._KEY.match, self.key_at
         while True:
             m = key_match(t, i)
             key = m.group(1) if m is not None else ""
@@ -178,15 +178,9 @@ class _Doc:
             else:               # the rest, and what is wrong
                 key, sub, i = self._key(i, ptr, out)
             out[key], i = self._value(i, sub, depth + 1)
-            m = follow(t, i)
-            if m is not None:
-                if m.group(1) is not None:
-                    i = m.end()
-                    continue
-                if m.group(2) == "}":
-                    return out, m.end()
-                i = m.start(2)
-            raise _SyntaxError("expected ',' or '}' in an object", self._ws(i))
+            i, closed = after(i, "}", "an object")
+            if closed:
+                return out, i
 
     def _array(self, i: int, ptr: str, depth: int):
         t = self.text
@@ -194,19 +188,25 @@ class _Doc:
         i = self._ws(i + 1)
         if i < len(t) and t[i] == "]":
             return out, i + 1
-        follow = self._NEXT.match
+        after = self._after
         while True:
             v, i = self._value(i, f"{ptr}/{len(out)}", depth + 1)
             out.append(v)
-            m = follow(t, i)
-            if m is not None:
-                if m.group(1) is not None:
-                    i = m.end()
-                    continue
-                if m.group(2) == "]":
-                    return out, m.end()
-                i = m.start(2)
-            raise _SyntaxError("expected ',' or ']' in an array", self._ws(i))
+            i, closed = after(i, "]", "an array")
+            if closed:
+                return out, i
+
+    def _after(self, i: int, closer: str, what: str):
+        """After a value at ``i``: (where the next item starts, False) past a
+        comma, (past ``closer``, True) at it; anything else is a syntax error."""
+        m = self._NEXT.match(self.text, i)
+        if m is not None:
+            if m.group(1) is not None:
+                return m.end(), False
+            if m.group(2) == closer:
+                return m.end(), True
+            i = m.start(2)
+        raise _SyntaxError(f"expected ',' or '{closer}' in {what}", self._ws(i))
 
 
 # =========================================================================== the schema's findings, in words
