@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -70,23 +69,6 @@ def _project(project: Path, hooks, files: dict[str, str]) -> Path:
     return project
 
 
-def _seeded_setuptools_builds_matc() -> bool:
-    """Whether the hook environment pre-commit makes (virtualenv, for this
-    Python) comes with a setuptools that builds matc's wheel by itself: the
-    pyproject's setuptools>=64, and from 70.1 on without the wheel package,
-    which virtualenv no longer seeds.  Anything else, or unknown (virtualenv
-    settings in the environment, another layout of virtualenv's bundle): no."""
-    if any(k.startswith("VIRTUALENV_") for k in os.environ):
-        return False
-    try:
-        from virtualenv.seed.wheels.embed import BUNDLE_SUPPORT
-        wheel = BUNDLE_SUPPORT[f"{sys.version_info.major}.{sys.version_info.minor}"]["setuptools"]
-    except (ImportError, KeyError, TypeError):
-        return False
-    m = re.match(r"setuptools-(\d+)\.(\d+)", str(wheel))
-    return m is not None and (int(m[1]), int(m[2])) >= (70, 1)
-
-
 def run_hooks(project: Path, hooks, *args: str):
     """`pre-commit run ARGS` in ``project``, as a project that uses the hooks runs them."""
     home = hooks[2]
@@ -95,12 +77,6 @@ def run_hooks(project: Path, hooks, *args: str):
     # import a few, so they are compiled when first imported and kept in the scratch environment instead.
     # The hooks run the matc that pre-commit installed, not the checkout's (PYTHONPATH).
     env.update(PRE_COMMIT_HOME=str(home), PRE_COMMIT_COLOR="never", MATC_DEBUG="", PIP_NO_COMPILE="1")
-    if _seeded_setuptools_builds_matc():
-        # matc's wheel built with the setuptools the environment has, not one pip installs into a build
-        # environment of its own first (a pip run of its own, ~2.4 of the install's ~7 CPU s); .ci/test's
-        # pip install -e still builds matc in an isolated build environment from pyproject.toml's requirement.
-        # (pip reads PIP_NO_BUILD_ISOLATION inverted: "0" turns the isolation off.)
-        env["PIP_NO_BUILD_ISOLATION"] = "0"
     env.pop("PYTHONDONTWRITEBYTECODE", None)
     env.pop("PYTHONPATH", None)
     try:
