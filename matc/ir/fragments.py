@@ -22,7 +22,7 @@ import math
 import struct
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Callable, Mapping, Optional
+from typing import Mapping, Optional
 
 from matc.diagnostics import Span  # noqa: F401  (the graph's spans; importers read it here too)
 
@@ -459,41 +459,12 @@ def links(frag) -> list[int]:
     """The fragment ids ``frag`` reads, in field order (repeats kept), skipping
     ``None`` and values that cannot be ids (the validator reports those).
     This is the one definition of a fragment's inputs; matc.ir.graph builds on it."""
-    get = _LINK_GETTERS.get(frag.__class__)
-    if get is None:
-        get = _link_getter(frag.__class__)
-    return get(frag)
-
-
-_LINK_GETTERS: dict[type, Callable] = {}
-
-
-def _link_getter(cls: type) -> Callable:
-    """links() for the fragments of ``cls``, its link fields read from the
-    fragment's __dict__ (where a fragment keeps its fields) by names fixed
-    once per class: under half the time of a loop over link_fields with
-    getattr, and links() is asked for every fragment by every walk of a graph."""
-    names = link_fields(cls)
-    if not names:
-        def get(frag):
-            return []
-    elif len(names) == 1:
-        (name,) = names
-
-        def get(frag):
-            r = frag.__dict__[name]
-            return [r] if r is not None and (type(r) is int or is_id(r)) else []
-    else:
-        def get(frag):
-            d = frag.__dict__
-            out = []
-            for name in names:
-                r = d[name]
-                if r is not None and (type(r) is int or is_id(r)):
-                    out.append(r)
-            return out
-    _LINK_GETTERS[cls] = get
-    return get
+    out = []
+    for name in link_fields(frag):
+        r = getattr(frag, name)
+        if r is not None and (type(r) is int or is_id(r)):
+            out.append(r)
+    return out
 
 
 def relink(frag, mapping: Mapping[int, Ref]):
